@@ -1,0 +1,559 @@
+//! The Goldfarb–Idnani dual active-set iterations.
+//!
+//! Notation (Goldfarb & Idnani 1983): each working-set constraint is written `n'z >= b`
+//! (a lower side has `n = a`, `b = lo`; an upper side `n = -a`, `b = -hi`), with multiplier
+//! `u >= 0` (free for equalities) so that `Hz + g = N_W u`. With `H = L L'` the solver keeps
+//! `J = L^-T Q` and the upper-triangular `R` of `L^-1 N_W = Q [R; 0]`; the first `q` columns
+//! of `J` span the working set's normals, the rest its null space. Then
+//! `H^-1 N_W = J1 R` and `N_W' H^-1 N_W = R'R`, which gives every step below in O(N^2).
+
+use super::factor::factorise_into;
+use super::problem::{ActiveSet, QpProblem, QpSettings, QpSolution, QpStatus, Side, Start};
+use crate::real::Real;
+
+/// One working-set entry.
+#[derive(Clone, Copy, Debug, Default)]
+struct Entry {
+    /// Constraint index: bounds `0..N`, rows `N..N + M`.
+    c: usize,
+    side: Side,
+    /// Equalities stay in the working set and their multipliers are free.
+    equality: bool,
+}
+
+/// A dense QP solver for `N` variables and `M` general rows, with its workspace inside.
+///
+/// Keep one per problem (inside the controller struct): it holds the previous working set for
+/// warm starts and allocates nothing.
+#[derive(Clone, Debug)]
+pub struct DenseQpSolver<T, const N: usize, const M: usize> {
+    /// Settings, used from the next solve on.
+    pub settings: QpSettings<T>,
+    /// `jc[k]` is column `k` of `J`.
+    jc: [[T; N]; N],
+    /// `r[i][j]`, upper triangular, the leading `q x q` block in use.
+    r: [[T; N]; N],
+    /// The working set in the order of `R`'s columns, and its multipliers `u`.
+    w: [Entry; N],
+    u: [T; N],
+    q: usize,
+    z: [T; N],
+    /// `J' n_p`, the primal step and `R^-1 d1`.
+    d: [T; N],
+    step: [T; N],
+    rd: [T; N],
+    iterations: usize,
+    /// Membership of the working set; copied into the solution.
+    member: ActiveSet<N, M>,
+    /// Constraints passed over (degenerate rounding) until the working set next changes.
+    passed: ActiveSet<N, M>,
+    passed_any: bool,
+    solution: QpSolution<T, N, M>,
+}
+
+impl<T: Real, const N: usize, const M: usize> Default for DenseQpSolver<T, N, M> {
+    fn default() -> Self {
+        Self::new(QpSettings::for_size(N, M))
+    }
+}
+
+impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
+    /// A solver with the given settings.
+    pub fn new(settings: QpSettings<T>) -> Self {
+        Self {
+            settings,
+            jc: [[T::ZERO; N]; N],
+            r: [[T::ZERO; N]; N],
+            w: [Entry::default(); N],
+            u: [T::ZERO; N],
+            q: 0,
+            z: [T::ZERO; N],
+            d: [T::ZERO; N],
+            step: [T::ZERO; N],
+            rd: [T::ZERO; N],
+            iterations: 0,
+            member: ActiveSet::default(),
+            passed: ActiveSet::default(),
+            passed_any: false,
+            solution: QpSolution::empty(QpStatus::Solved),
+        }
+    }
+
+    /// The result of the last solve.
+    pub fn solution(&self) -> &QpSolution<T, N, M> {
+        &self.solution
+    }
+
+    /// Forgets the previous working set, so `Start::Previous` starts cold.
+    pub fn reset(&mut self) {
+        self.solution = QpSolution::empty(QpStatus::Solved);
+    }
+
+    /// Solves `qp`, factorising its Hessian first.
+    pub fn solve(
+        &mut self,
+        qp: &QpProblem<T, N, M>,
+        start: Start<'_, N, M>,
+    ) -> &QpSolution<T, N, M> {
+        let warm = self.warm_set(start);
+        let status = match qp.check() {
+            Err(status) => status,
+            Ok(()) => match factorise_into(&qp.h, &mut self.jc) {
+                Err(status) => status,
+                Ok(()) => self.run(qp, warm.as_ref()),
+            },
+        };
+        self.finish(qp, status)
+    }
+
+    /// Solves `qp` with a factor of its Hessian computed earlier (`H` unchanged since).
+    pub fn solve_factored(
+        &mut self,
+        qp: &QpProblem<T, N, M>,
+        factor: &super::QpFactor<T, N>,
+        start: Start<'_, N, M>,
+    ) -> &QpSolution<T, N, M> {
+        let warm = self.warm_set(start);
+        let status = match qp.check() {
+            Err(status) => status,
+            Ok(()) => {
+                self.jc = factor.l_inv;
+                self.run(qp, warm.as_ref())
+            }
+        };
+        self.finish(qp, status)
+    }
+
+    fn warm_set(&self, start: Start<'_, N, M>) -> Option<ActiveSet<N, M>> {
+        match start {
+            Start::Cold => None,
+            Start::Previous => Some(self.solution.active),
+            Start::From(set) => Some(*set),
+        }
+    }
+
+    /// The iterations proper; `self.jc` holds `L^-T` (by columns) on entry.
+    fn run(&mut self, qp: &QpProblem<T, N, M>, warm: Option<&ActiveSet<N, M>>) -> QpStatus {
+        self.iterations = 0;
+        let z_unc = self.initial_point(qp, warm);
+        let max_iter = self.settings.max_iter;
+        loop {
+            let Some((p, side)) = self.most_violated(qp) else {
+                return QpStatus::Solved;
+            };
+            if self.iterations >= max_iter {
+                return QpStatus::MaxIterations;
+            }
+            let (lo, hi) = qp.sides(p);
+            let equality = lo == hi;
+            let mut u_p = T::ZERO;
+            // Step 2 of Goldfarb–Idnani: move towards satisfying p, dropping blocking
+            // constraints, until p can be added.
+            loop {
+                let independent = self.direction(qp, p, side);
+                let (t1, blocking) = self.dual_step_limit();
+                let t2 = if independent {
+                    // n_p' step = |d2|^2; clamp tiny negative lengths from rounding.
+                    let d2 = self.d2_norm2();
+                    (-self.slack(qp, p, side) / d2).max(T::ZERO)
+                } else {
+                    T::INFINITY
+                };
+                let t = t1.min(t2);
+                if t == T::INFINITY {
+                    let (lo, hi) = qp.sides(p);
+                    let bound = if side == Side::Upper { hi } else { lo };
+                    let miss = -self.slack(qp, p, side);
+                    if miss > self.settings.infeasibility_tol * T::ONE.max(bound.abs()) {
+                        return QpStatus::Infeasible;
+                    }
+                    self.passed.set(p, side);
+                    self.passed_any = true;
+                    break;
+                }
+                self.iterations += 1;
+                if independent {
+                    for i in 0..N {
+                        self.z[i] += t * self.step[i];
+                    }
+                }
+                for k in 0..self.q {
+                    self.u[k] -= t * self.rd[k];
+                }
+                u_p += t;
+                if t2 <= t1 {
+                    self.add(
+                        Entry {
+                            c: p,
+                            side,
+                            equality,
+                        },
+                        u_p,
+                    );
+                    // A full step ends at the optimum over the new working set: recompute it
+                    // from the factorisation, so rounding from the incremental updates does
+                    // not accumulate over a long, degenerate path.
+                    self.solve_working_set(qp, &z_unc);
+                    for k in 0..self.q {
+                        if !self.w[k].equality {
+                            self.u[k] = self.u[k].max(T::ZERO);
+                        }
+                    }
+                    break;
+                }
+                // `t1` finite here, so a blocking constraint exists.
+                if let Some(l) = blocking {
+                    self.drop(l);
+                }
+                if self.iterations >= max_iter {
+                    return QpStatus::MaxIterations;
+                }
+            }
+        }
+    }
+
+    /// The unconstrained minimum, then the optimum over the equalities and the warm set, with
+    /// inequalities whose multiplier has the wrong sign dropped until the point is dual
+    /// feasible (which is all the dual method needs to start from).
+    fn initial_point(&mut self, qp: &QpProblem<T, N, M>, warm: Option<&ActiveSet<N, M>>) -> [T; N] {
+        // z = -H^-1 g = -J J' g.
+        let mut jg = [T::ZERO; N];
+        for (k, col) in self.jc.iter().enumerate() {
+            jg[k] = super::problem::dot(col, &qp.g);
+        }
+        let z_unc = self.j_times(&jg, 0, N, -T::ONE);
+        self.z = z_unc;
+        self.q = 0;
+        self.member = ActiveSet::default();
+        self.passed = ActiveSet::default();
+        self.passed_any = false;
+        for c in 0..N + M {
+            let (lo, hi) = qp.sides(c);
+            if lo == hi {
+                self.try_factor_in(
+                    qp,
+                    Entry {
+                        c,
+                        side: Side::Lower,
+                        equality: true,
+                    },
+                );
+            }
+        }
+        let Some(warm) = warm else {
+            if self.q > 0 {
+                self.solve_working_set(qp, &z_unc);
+            }
+            return z_unc;
+        };
+        for c in 0..N + M {
+            let (lo, hi) = qp.sides(c);
+            let side = warm.get(c);
+            let usable = match side {
+                Side::Inactive => false,
+                Side::Lower => lo > -T::INFINITY,
+                Side::Upper => hi < T::INFINITY,
+            };
+            if usable && lo != hi {
+                self.try_factor_in(
+                    qp,
+                    Entry {
+                        c,
+                        side,
+                        equality: false,
+                    },
+                );
+            }
+        }
+        while self.q > 0 {
+            self.solve_working_set(qp, &z_unc);
+            let mut worst = None;
+            let mut most_negative = T::ZERO;
+            for k in 0..self.q {
+                if !self.w[k].equality && self.u[k] < most_negative {
+                    most_negative = self.u[k];
+                    worst = Some(k);
+                }
+            }
+            match worst {
+                Some(k) => {
+                    self.drop(k);
+                    self.iterations += 1;
+                }
+                None => break,
+            }
+        }
+        if self.q == 0 {
+            self.z = z_unc;
+        }
+        z_unc
+    }
+
+    /// Multipliers and point of the equality-constrained problem over the working set:
+    /// `R'R u = b_W - N_W' z_unc`, `z = z_unc + J1 R u`, then one step of iterative
+    /// refinement of the working-set equations. The refinement matters when `|z_unc|` is
+    /// much larger than `|z|` (ill-conditioned `H`, large multipliers): the first formula
+    /// then cancels digits, and without it the working set is met only to `eps |z_unc|`.
+    fn solve_working_set(&mut self, qp: &QpProblem<T, N, M>, z_unc: &[T; N]) {
+        self.z = *z_unc;
+        self.u = [T::ZERO; N];
+        for _ in 0..2 {
+            let q = self.q;
+            // v = R^-T (b_W - N_W' z), forward substitution.
+            let mut v = [T::ZERO; N];
+            for k in 0..q {
+                let e = self.w[k];
+                let mut s = -slack_at(qp, e.c, e.side, &self.z);
+                for i in 0..k {
+                    s -= self.r[i][k] * v[i];
+                }
+                v[k] = s / self.r[k][k];
+            }
+            // u += R^-1 v, back substitution.
+            let mut du = [T::ZERO; N];
+            for k in (0..q).rev() {
+                let mut s = v[k];
+                for j in k + 1..q {
+                    s -= self.r[k][j] * du[j];
+                }
+                du[k] = s / self.r[k][k];
+            }
+            let dz = self.j_times(&v, 0, q, T::ONE);
+            for i in 0..N {
+                self.z[i] += dz[i];
+                self.u[i] += du[i];
+            }
+        }
+    }
+
+    /// `scale * sum_{k in from..to} J[:,k] x[k]`.
+    fn j_times(&self, x: &[T; N], from: usize, to: usize, scale: T) -> [T; N] {
+        let mut out = [T::ZERO; N];
+        for k in from..to {
+            let xk = x[k] * scale;
+            for (o, j) in out.iter_mut().zip(self.jc[k].iter()) {
+                *o += *j * xk;
+            }
+        }
+        out
+    }
+
+    /// Adds `e` to the factorisation only (no step), if it is independent of the working set.
+    fn try_factor_in(&mut self, qp: &QpProblem<T, N, M>, e: Entry) {
+        if self.q < N && self.direction_only(qp, e.c, e.side) {
+            self.add(e, T::ZERO);
+        }
+    }
+
+    /// The most violated constraint outside the working set, and the side it violates.
+    fn most_violated(&self, qp: &QpProblem<T, N, M>) -> Option<(usize, Side)> {
+        let tol = self.settings.primal_tol;
+        let mut best = None;
+        let mut worst = T::ZERO;
+        for c in 0..N + M {
+            if self.member.get(c) != Side::Inactive || self.passed.get(c) != Side::Inactive {
+                continue;
+            }
+            let (lo, hi) = qp.sides(c);
+            let v = qp.value(c, &self.z);
+            let (miss, bound, side) = if v < lo {
+                (lo - v, lo, Side::Lower)
+            } else {
+                (v - hi, hi, Side::Upper)
+            };
+            if miss > tol * T::ONE.max(bound.abs()) && miss > worst {
+                worst = miss;
+                best = Some((c, side));
+            }
+        }
+        best
+    }
+
+    /// `n'z - b` for constraint `c` held at `side` (negative when violated).
+    #[inline]
+    fn slack(&self, qp: &QpProblem<T, N, M>, c: usize, side: Side) -> T {
+        slack_at(qp, c, side, &self.z)
+    }
+
+    /// `d = J' n` for constraint `c` at `side`; true when `n` is independent of the working set.
+    fn direction_only(&mut self, qp: &QpProblem<T, N, M>, c: usize, side: Side) -> bool {
+        let sign = if side == Side::Upper { -T::ONE } else { T::ONE };
+        for k in 0..N {
+            let jk = &self.jc[k];
+            self.d[k] = sign
+                * if c < N {
+                    jk[c]
+                } else {
+                    super::problem::dot(jk, &qp.a[c - N])
+                };
+        }
+        let total: T = self.d.iter().fold(T::ZERO, |s, x| s + *x * *x);
+        let tol = self.settings.dependency_tol;
+        self.d2_norm2() > tol * tol * total
+    }
+
+    /// `d`, the primal step `J2 d2` (when independent) and the dual step `R^-1 d1`.
+    fn direction(&mut self, qp: &QpProblem<T, N, M>, c: usize, side: Side) -> bool {
+        let independent = self.direction_only(qp, c, side);
+        self.step = if independent {
+            self.j_times(&self.d, self.q, N, T::ONE)
+        } else {
+            [T::ZERO; N]
+        };
+        for k in (0..self.q).rev() {
+            let mut s = self.d[k];
+            for j in k + 1..self.q {
+                s -= self.r[k][j] * self.rd[j];
+            }
+            self.rd[k] = s / self.r[k][k];
+        }
+        independent
+    }
+
+    fn d2_norm2(&self) -> T {
+        self.d[self.q..].iter().fold(T::ZERO, |s, x| s + *x * *x)
+    }
+
+    /// The longest dual step keeping inequality multipliers non-negative, and which one blocks.
+    fn dual_step_limit(&self) -> (T, Option<usize>) {
+        let mut t1 = T::INFINITY;
+        let mut blocking = None;
+        for k in 0..self.q {
+            if !self.w[k].equality && self.rd[k] > T::ZERO {
+                let ratio = self.u[k] / self.rd[k];
+                if ratio < t1 {
+                    t1 = ratio;
+                    blocking = Some(k);
+                }
+            }
+        }
+        (t1.max(T::ZERO), blocking)
+    }
+
+    /// Appends `e` (whose `d = J' n` is current) to the working set with multiplier `u`:
+    /// Givens rotations fold `d[q..]` into `d[q]`, turning `J`'s columns alike.
+    fn add(&mut self, e: Entry, u: T) {
+        let q = self.q;
+        for k in (q + 1..N).rev() {
+            let (a, b) = (self.d[k - 1], self.d[k]);
+            if b == T::ZERO {
+                continue;
+            }
+            let h = (a * a + b * b).sqrt();
+            let (c, s) = (a / h, b / h);
+            self.d[k - 1] = h;
+            self.d[k] = T::ZERO;
+            rotate_columns(&mut self.jc, k - 1, c, s);
+        }
+        for i in 0..=q {
+            self.r[i][q] = self.d[i];
+        }
+        self.w[q] = e;
+        self.u[q] = u;
+        self.q = q + 1;
+        self.member.set(e.c, e.side);
+        self.clear_passed();
+    }
+
+    fn clear_passed(&mut self) {
+        if self.passed_any {
+            self.passed = ActiveSet::default();
+            self.passed_any = false;
+        }
+    }
+
+    /// Removes working-set entry `l`: its column leaves `R`, and Givens rotations on the rows
+    /// of `R` (and the columns of `J`) restore the triangle.
+    fn drop(&mut self, l: usize) {
+        let q = self.q;
+        self.member.set(self.w[l].c, Side::Inactive);
+        self.clear_passed();
+        for j in l..q - 1 {
+            for i in 0..=j + 1 {
+                self.r[i][j] = self.r[i][j + 1];
+            }
+            self.w[j] = self.w[j + 1];
+            self.u[j] = self.u[j + 1];
+        }
+        for k in l..q - 1 {
+            let (a, b) = (self.r[k][k], self.r[k + 1][k]);
+            if b == T::ZERO {
+                continue;
+            }
+            let h = (a * a + b * b).sqrt();
+            let (c, s) = (a / h, b / h);
+            self.r[k][k] = h;
+            self.r[k + 1][k] = T::ZERO;
+            for j in k + 1..q - 1 {
+                let (x, y) = (self.r[k][j], self.r[k + 1][j]);
+                self.r[k][j] = c * x + s * y;
+                self.r[k + 1][j] = c * y - s * x;
+            }
+            rotate_columns(&mut self.jc, k, c, s);
+        }
+        self.q = q - 1;
+    }
+
+    /// Writes the solution: multipliers in the `Hz + g + y = 0` convention, the projection
+    /// onto the simple bounds at the iteration cap, objective and row violation.
+    fn finish(&mut self, qp: &QpProblem<T, N, M>, status: QpStatus) -> &QpSolution<T, N, M> {
+        let mut sol = QpSolution::empty(status);
+        sol.iterations = self.iterations;
+        if status.is_usable() || status == QpStatus::Infeasible {
+            sol.z = self.z;
+            if status == QpStatus::MaxIterations {
+                for i in 0..N {
+                    sol.z[i] = sol.z[i].max(qp.lb[i]).min(qp.ub[i]);
+                }
+            }
+        }
+        if status.is_usable() {
+            for k in 0..self.q {
+                let e = self.w[k];
+                let y = if e.side == Side::Upper {
+                    self.u[k]
+                } else {
+                    -self.u[k]
+                };
+                if e.c < N {
+                    sol.y_bounds[e.c] = y;
+                } else {
+                    sol.y_rows[e.c - N] = y;
+                }
+            }
+            sol.active = self.member;
+            sol.objective = qp.objective(&sol.z);
+            sol.max_row_violation = qp.max_row_violation(&sol.z);
+        }
+        self.solution = sol;
+        &self.solution
+    }
+}
+
+/// `(J[:,k], J[:,k+1]) <- (c J[:,k] + s J[:,k+1], c J[:,k+1] - s J[:,k])`.
+#[inline]
+fn rotate_columns<T: Real, const N: usize>(jc: &mut [[T; N]; N], k: usize, c: T, s: T) {
+    let (left, right) = jc.split_at_mut(k + 1);
+    let (a, b) = (&mut left[k], &mut right[0]);
+    for i in 0..N {
+        let (x, y) = (a[i], b[i]);
+        a[i] = c * x + s * y;
+        b[i] = c * y - s * x;
+    }
+}
+
+/// `n'z - b` for constraint `c` held at `side`, at `z` (negative when violated).
+#[inline]
+fn slack_at<T: Real, const N: usize, const M: usize>(
+    qp: &QpProblem<T, N, M>,
+    c: usize,
+    side: Side,
+    z: &[T; N],
+) -> T {
+    let (lo, hi) = qp.sides(c);
+    let v = qp.value(c, z);
+    match side {
+        Side::Upper => hi - v,
+        _ => v - lo,
+    }
+}

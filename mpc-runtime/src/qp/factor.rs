@@ -1,0 +1,90 @@
+//! The factor of `H` the dual active-set method starts from.
+
+use super::problem::QpStatus;
+use crate::real::Real;
+
+/// `J0 = L^-T`, where `H = L L'` is the Cholesky factorisation of the Hessian.
+///
+/// Computing it is the only O(N^3) part of a solve. When `H` does not change between solves
+/// (a time-invariant MPC), compute it once, or have the code generator emit it as a constant
+/// through [`QpFactor::from_rows_of_l_inv`], and pass it to
+/// [`DenseQpSolver::solve_factored`](super::DenseQpSolver::solve_factored).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct QpFactor<T, const N: usize> {
+    /// Row `k` of `L^-1` (equivalently column `k` of `J0`), zero above the diagonal.
+    pub(crate) l_inv: [[T; N]; N],
+}
+
+impl<T: Real, const N: usize> QpFactor<T, N> {
+    /// Factorises `H` (reading its lower triangle). `Err(NonFinite)` for a non-finite entry,
+    /// `Err(NotConvex)` when a pivot is not positive relative to the largest diagonal entry.
+    pub fn new(h: &[[T; N]; N]) -> Result<Self, QpStatus> {
+        let mut l_inv = [[T::ZERO; N]; N];
+        factorise_into(h, &mut l_inv)?;
+        Ok(Self { l_inv })
+    }
+
+    /// A factor computed elsewhere (by the code generator): row `k` of `L^-1` for each `k`.
+    pub const fn from_rows_of_l_inv(l_inv: [[T; N]; N]) -> Self {
+        Self { l_inv }
+    }
+
+    /// Row `k` of `L^-1`, for each `k`.
+    pub fn rows_of_l_inv(&self) -> &[[T; N]; N] {
+        &self.l_inv
+    }
+}
+
+/// Writes the rows of `L^-1` into `out`. Works in place (the Cholesky factor is formed in
+/// `out`, then inverted there), so a solver factorises straight into its workspace and no
+/// N x N temporary lands on the stack.
+pub(crate) fn factorise_into<T: Real, const N: usize>(
+    h: &[[T; N]; N],
+    out: &mut [[T; N]; N],
+) -> Result<(), QpStatus> {
+    let mut max_diag = T::ZERO;
+    for (i, row) in h.iter().enumerate() {
+        if !row[..=i].iter().all(|x| x.is_finite()) {
+            return Err(QpStatus::NonFinite);
+        }
+        max_diag = max_diag.max(row[i].abs());
+    }
+    let pivot_floor = T::EPSILON * max_diag;
+    // Cholesky H = L L', L lower triangular, into `out`.
+    for j in 0..N {
+        let mut d = h[j][j];
+        for k in 0..j {
+            d -= out[j][k] * out[j][k];
+        }
+        // `!(d > floor)` also catches NaN from overflowing data.
+        if !(d > pivot_floor) || !d.is_finite() {
+            return Err(QpStatus::NotConvex);
+        }
+        let ljj = d.sqrt();
+        out[j][j] = ljj;
+        for k in j + 1..N {
+            out[j][k] = T::ZERO;
+        }
+        for i in j + 1..N {
+            let mut s = h[i][j];
+            for k in 0..j {
+                s -= out[i][k] * out[j][k];
+            }
+            out[i][j] = s / ljj;
+        }
+    }
+    // L^-1 in place, column by column from the left: column i of the inverse needs only
+    // columns >= i of L, which are not yet overwritten, and the entries of its own column
+    // above the current row, which already are.
+    for i in 0..N {
+        out[i][i] = T::ONE / out[i][i];
+        for k in i + 1..N {
+            let mut s = out[k][i] * out[i][i];
+            for j in i + 1..k {
+                s += out[k][j] * out[j][i];
+            }
+            out[k][i] = -s / out[k][k];
+        }
+    }
+    Ok(())
+}

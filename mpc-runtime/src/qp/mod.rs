@@ -1,0 +1,32 @@
+//! The embedded dense QP solver.
+//!
+//! Solves
+//!
+//! ```text
+//! minimise    1/2 z'Hz + g'z
+//! subject to  lb  <= z  <= ub
+//!             lbA <= Az <= ubA
+//! ```
+//!
+//! with `N` variables and `M` general rows fixed at compile time, no heap and no `unsafe`.
+//! Either side of a bound may be infinite; equal sides make an equality. `H` must be
+//! symmetric positive definite (only its lower triangle is read).
+//!
+//! The method is the dual active-set method of Goldfarb and Idnani (1983), the one behind
+//! `quadprog`: it starts from the unconstrained minimum, adds the most violated constraint,
+//! and keeps the factorisation `J = L^-T Q`, `L^-1 N_W = Q [R; 0]` up to date with Givens
+//! rotations, so every iteration costs O(N^2) and is backward stable. It is exact (no
+//! tolerance-driven convergence), detects infeasibility as a dual ray, and starts warm from
+//! any working set: the set is factorised, multipliers of the wrong sign are dropped, and
+//! the dual iterations continue from the resulting dual-feasible point.
+//!
+//! Multipliers follow the convention `Hz + g + y_bounds + A'y_rows = 0`: positive at an
+//! active upper bound, negative at an active lower bound.
+
+mod dual_active_set;
+mod factor;
+mod problem;
+
+pub use dual_active_set::DenseQpSolver;
+pub use factor::QpFactor;
+pub use problem::{ActiveSet, QpProblem, QpSettings, QpSolution, QpStatus, Side, Start};

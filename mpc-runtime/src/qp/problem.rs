@@ -1,0 +1,284 @@
+//! The QP's data, settings and result types.
+
+use crate::real::Real;
+
+/// The data of one QP: `min 1/2 z'Hz + g'z` s.t. `lb <= z <= ub`, `lba <= A z <= uba`.
+///
+/// Matrices are stored row by row (`a[i]` is row `i` of `A`). Only the lower triangle of `h`
+/// is read. An absent bound is `-INFINITY` (lower) or `INFINITY` (upper).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct QpProblem<T, const N: usize, const M: usize> {
+    /// Hessian, symmetric positive definite.
+    pub h: [[T; N]; N],
+    /// Linear term.
+    pub g: [T; N],
+    /// Lower bounds on the variables.
+    pub lb: [T; N],
+    /// Upper bounds on the variables.
+    pub ub: [T; N],
+    /// General constraint rows.
+    pub a: [[T; N]; M],
+    /// Lower bounds on `A z`.
+    pub lba: [T; M],
+    /// Upper bounds on `A z`.
+    pub uba: [T; M],
+}
+
+impl<T: Real, const N: usize, const M: usize> Default for QpProblem<T, N, M> {
+    fn default() -> Self {
+        Self::unconstrained()
+    }
+}
+
+impl<T: Real, const N: usize, const M: usize> QpProblem<T, N, M> {
+    /// All data zero, every bound absent: fill in what the problem has.
+    pub fn unconstrained() -> Self {
+        Self {
+            h: [[T::ZERO; N]; N],
+            g: [T::ZERO; N],
+            lb: [-T::INFINITY; N],
+            ub: [T::INFINITY; N],
+            a: [[T::ZERO; N]; M],
+            lba: [-T::INFINITY; M],
+            uba: [T::INFINITY; M],
+        }
+    }
+
+    /// The total number of constraints: `N` bounds, then `M` rows.
+    pub const CONSTRAINTS: usize = N + M;
+
+    /// The two sides of constraint `c` (bounds first, then rows).
+    #[inline]
+    pub(crate) fn sides(&self, c: usize) -> (T, T) {
+        if c < N {
+            (self.lb[c], self.ub[c])
+        } else {
+            (self.lba[c - N], self.uba[c - N])
+        }
+    }
+
+    /// The value of constraint `c`'s expression at `z`.
+    #[inline]
+    pub(crate) fn value(&self, c: usize, z: &[T; N]) -> T {
+        if c < N { z[c] } else { dot(&self.a[c - N], z) }
+    }
+
+    /// The objective `1/2 z'Hz + g'z`, reading only the lower triangle of `H`.
+    pub fn objective(&self, z: &[T; N]) -> T {
+        let mut f = T::ZERO;
+        for i in 0..N {
+            let mut hz = T::ZERO;
+            for j in 0..N {
+                let hij = if j <= i { self.h[i][j] } else { self.h[j][i] };
+                hz += hij * z[j];
+            }
+            f += z[i] * (T::from_f64(0.5) * hz + self.g[i]);
+        }
+        f
+    }
+
+    /// The largest violation of a general row by `z` (0 when all hold).
+    pub fn max_row_violation(&self, z: &[T; N]) -> T {
+        let mut worst = T::ZERO;
+        for i in 0..M {
+            let v = dot(&self.a[i], z);
+            worst = worst.max(self.lba[i] - v).max(v - self.uba[i]);
+        }
+        worst
+    }
+
+    /// Checks the data: `Err(NonFinite)` for a NaN or infinity where a finite number is
+    /// needed (matrices, linear term, a lower bound of `+inf`, an upper bound of `-inf`, any
+    /// NaN bound), `Err(Infeasible)` for a lower bound above its upper bound.
+    pub(crate) fn check(&self) -> Result<(), QpStatus> {
+        let finite_rows = |rows: &[[T; N]]| rows.iter().flatten().all(|x| x.is_finite());
+        if !finite_rows(&self.h) || !finite_rows(&self.a) || !self.g.iter().all(|x| x.is_finite()) {
+            return Err(QpStatus::NonFinite);
+        }
+        let mut infeasible = false;
+        for c in 0..N + M {
+            let (lo, hi) = self.sides(c);
+            if lo.is_nan() || hi.is_nan() || lo == T::INFINITY || hi == -T::INFINITY {
+                return Err(QpStatus::NonFinite);
+            }
+            infeasible |= lo > hi;
+        }
+        if infeasible {
+            Err(QpStatus::Infeasible)
+        } else {
+            Ok(())
+        }
+    }
+}
+
+#[inline]
+pub(crate) fn dot<T: Real, const N: usize>(a: &[T; N], b: &[T; N]) -> T {
+    let mut s = T::ZERO;
+    for i in 0..N {
+        s += a[i] * b[i];
+    }
+    s
+}
+
+/// How the solve ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum QpStatus {
+    /// Optimal: every constraint holds to the primal tolerance, multipliers have the right signs.
+    Solved,
+    /// The iteration cap was reached. `z` is the last iterate projected onto the simple
+    /// bounds, so `lb <= z <= ub` holds; general rows may still be violated by up to
+    /// `max_row_violation`, and the iterate is the optimum over the current working set only.
+    MaxIterations,
+    /// No point satisfies the constraints (a lower bound above its upper bound, or a dual
+    /// ray found by the iterations).
+    Infeasible,
+    /// A NaN or infinity where a finite number is needed.
+    NonFinite,
+    /// `H` is not (numerically) positive definite: its Cholesky factorisation failed.
+    NotConvex,
+}
+
+impl QpStatus {
+    /// The solution can be used: `Solved`, or `MaxIterations` with the caveats given there.
+    pub fn is_usable(self) -> bool {
+        matches!(self, QpStatus::Solved | QpStatus::MaxIterations)
+    }
+}
+
+/// Which side of a constraint is in the working set.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Side {
+    /// Not in the working set.
+    #[default]
+    Inactive,
+    /// Held at its lower bound (an equality is reported as `Lower` or `Upper`).
+    Lower,
+    /// Held at its upper bound.
+    Upper,
+}
+
+/// A working set: the side held active for each bound and each row.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct ActiveSet<const N: usize, const M: usize> {
+    /// Per variable bound.
+    pub bounds: [Side; N],
+    /// Per general row.
+    pub rows: [Side; M],
+}
+
+impl<const N: usize, const M: usize> Default for ActiveSet<N, M> {
+    fn default() -> Self {
+        Self {
+            bounds: [Side::Inactive; N],
+            rows: [Side::Inactive; M],
+        }
+    }
+}
+
+impl<const N: usize, const M: usize> ActiveSet<N, M> {
+    /// The side of constraint `c` (bounds first, then rows).
+    #[inline]
+    pub fn get(&self, c: usize) -> Side {
+        if c < N {
+            self.bounds[c]
+        } else {
+            self.rows[c - N]
+        }
+    }
+    #[inline]
+    pub(crate) fn set(&mut self, c: usize, side: Side) {
+        if c < N {
+            self.bounds[c] = side
+        } else {
+            self.rows[c - N] = side
+        }
+    }
+    /// How many constraints are active.
+    pub fn count(&self) -> usize {
+        self.bounds
+            .iter()
+            .chain(self.rows.iter())
+            .filter(|s| **s != Side::Inactive)
+            .count()
+    }
+}
+
+/// Where a solve starts.
+#[derive(Clone, Copy, Debug)]
+pub enum Start<'a, const N: usize, const M: usize> {
+    /// From the unconstrained minimum (with the equalities).
+    Cold,
+    /// From the working set of this solver's previous solve.
+    Previous,
+    /// From the given working set (e.g. kept from an earlier solve).
+    From(&'a ActiveSet<N, M>),
+}
+
+/// Solver settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct QpSettings<T> {
+    /// Iteration cap (additions and removals of working-set constraints).
+    pub max_iter: usize,
+    /// A constraint is violated when it misses its bound by more than this, relative to
+    /// `max(1, |bound|)`.
+    pub primal_tol: T,
+    /// A constraint is linearly dependent on the working set when the part of its normal
+    /// outside the working set's span (in the `H^-1` metric) is below this fraction of it.
+    pub dependency_tol: T,
+    /// A violated constraint that depends on the working set, with no multiplier left to
+    /// release, proves infeasibility only when it misses by more than this (relative to
+    /// `max(1, |bound|)`); a smaller miss is rounding in a degenerate vertex, and the
+    /// constraint is passed over until the working set changes.
+    pub infeasibility_tol: T,
+}
+
+impl<T: Real> QpSettings<T> {
+    /// Defaults for `N` variables and `M` rows: a cap of `4 (N + M) + 20`, tolerances
+    /// derived from the machine epsilon: primal `sqrt(eps) / 10` (1.5e-9 in `f64`),
+    /// dependency `sqrt(eps) / 100` (1.5e-10), infeasibility `10 sqrt(eps)` (1.5e-7).
+    pub fn for_size(n: usize, m: usize) -> Self {
+        let root = T::EPSILON.sqrt();
+        Self {
+            max_iter: 4 * (n + m) + 20,
+            primal_tol: root * T::from_f64(1e-1),
+            dependency_tol: root * T::from_f64(1e-2),
+            infeasibility_tol: root * T::from_f64(10.0),
+        }
+    }
+}
+
+/// The result of a solve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct QpSolution<T, const N: usize, const M: usize> {
+    /// How the solve ended; the other fields are meaningful when [`QpStatus::is_usable`].
+    pub status: QpStatus,
+    /// The minimiser.
+    pub z: [T; N],
+    /// Multipliers of the variable bounds (positive at an upper bound, negative at a lower).
+    pub y_bounds: [T; N],
+    /// Multipliers of the general rows (same sign convention).
+    pub y_rows: [T; M],
+    /// The final working set, for warm-starting the next solve.
+    pub active: ActiveSet<N, M>,
+    /// `1/2 z'Hz + g'z`.
+    pub objective: T,
+    /// Working-set changes made (each addition or removal counts one).
+    pub iterations: usize,
+    /// The largest violation of a general row by `z` (0 up to rounding when `Solved`).
+    pub max_row_violation: T,
+}
+
+impl<T: Real, const N: usize, const M: usize> QpSolution<T, N, M> {
+    pub(crate) fn empty(status: QpStatus) -> Self {
+        Self {
+            status,
+            z: [T::ZERO; N],
+            y_bounds: [T::ZERO; N],
+            y_rows: [T::ZERO; M],
+            active: ActiveSet::default(),
+            objective: T::ZERO,
+            iterations: 0,
+            max_row_violation: T::ZERO,
+        }
+    }
+}

@@ -1,0 +1,7 @@
+//! The generic witness path (feature `reference`).
+//!
+//! A second, deliberately different implementation of everything the generated code does:
+//! runtime-sized, heap-using, built on Clarabel. Generated solvers are verified against it;
+//! it must never share algorithmic code with them.
+
+pub mod qp;

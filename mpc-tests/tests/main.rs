@@ -1,0 +1,4 @@
+//! The workspace's integration tests, one binary (links dominate CI time).
+
+mod config;
+mod qp;
