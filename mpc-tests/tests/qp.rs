@@ -123,3 +123,241 @@ proptest! {
         prop_assert_eq!(ours(&case).status, QpStatus::Infeasible);
     }
 }
+
+proptest! {
+    #![proptest_config(config::cases(300))]
+
+    /// The `f32` instance on the well-conditioned problems: within 1e-3 of the minimiser.
+    #[test]
+    fn f32_solves_well_conditioned(spec in specs(0.0..=4.0, false)) {
+        let case = Case::generate(&spec);
+        let o = dense::solve_one::<f32>(&case.data);
+        prop_assert_eq!(o.status, QpStatus::Solved);
+        let known = case.solution.as_ref().unwrap();
+        prop_assert!(rel_inf(&o.z, known) <= 1e-3, "f32 error {:e}", rel_inf(&o.z, known));
+    }
+}
+
+/// A sequence of QPs like consecutive MPC steps: one problem whose linear term drifts.
+fn drifting_sequence(spec: &CaseSpec, steps: usize) -> Vec<DenseQpData> {
+    use rand::{RngExt, SeedableRng};
+    let case = Case::generate(spec);
+    let mut rng = rand::rngs::StdRng::seed_from_u64(spec.seed ^ 0xd1f7);
+    let scale = case.data.g.iter().fold(1e-3f64, |m, x| m.max(x.abs()));
+    let mut data = case.data.clone();
+    (0..steps)
+        .map(|_| {
+            for gi in &mut data.g {
+                *gi += 0.05 * scale * (rng.random::<f64>() - 0.5);
+            }
+            data.clone()
+        })
+        .collect()
+}
+
+/// Warm starts from the previous working set give the cold answer, in no more iterations
+/// (median over all steps of 80 drifting sequences).
+#[test]
+fn warm_start_matches_cold_in_fewer_iterations() {
+    let (mut cold_iters, mut warm_iters) = (Vec::new(), Vec::new());
+    for s in 0..80u64 {
+        let spec = CaseSpec {
+            n: 1 + (s as usize * 7) % 16,
+            m: (s as usize * 13) % 49,
+            log10_cond: (s % 5) as f64,
+            bounded: 1.0,
+            active: 0.5,
+            weak: if s % 3 == 0 { 0.3 } else { 0.0 },
+            equalities: (s % 3) as usize,
+            duplicates: (s % 4) as usize,
+            twins: s % 2 == 0,
+            infeasible: None,
+            seed: 1000 + s,
+        };
+        let seq = drifting_sequence(&spec, 25);
+        let refs: Vec<&DenseQpData> = seq.iter().collect();
+        let cold = dense::solve::<f64>(&refs, false, None);
+        let warm = dense::solve::<f64>(&refs, true, None);
+        for (k, (c, w)) in cold.iter().zip(&warm).enumerate() {
+            assert_eq!(c.status, QpStatus::Solved, "sequence {s} step {k}");
+            assert_eq!(w.status, QpStatus::Solved, "sequence {s} step {k}");
+            let err = rel_inf(&w.z, &c.z);
+            assert!(
+                err <= 1e-9,
+                "sequence {s} step {k}: warm differs by {err:e}"
+            );
+            assert!(rel(w.objective, c.objective) <= 1e-12);
+            if k > 0 {
+                cold_iters.push(c.iterations);
+                warm_iters.push(w.iterations);
+            }
+        }
+    }
+    let median = |v: &mut Vec<usize>| {
+        v.sort_unstable();
+        v[v.len() / 2]
+    };
+    let (mc, mw) = (median(&mut cold_iters), median(&mut warm_iters));
+    let mean = |v: &[usize]| v.iter().sum::<usize>() as f64 / v.len() as f64;
+    eprintln!(
+        "warm start: median iterations cold {mc}, warm {mw}; mean cold {:.2}, warm {:.2} over {} solves",
+        mean(&cold_iters),
+        mean(&warm_iters),
+        cold_iters.len()
+    );
+    assert!(mw <= mc, "median warm {mw} > cold {mc}");
+    assert!(mean(&warm_iters) < mean(&cold_iters));
+}
+
+/// Values that break naive code: NaN, infinities, huge, tiny, zero and ordinary numbers.
+fn wild() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        4 => -10.0..10.0f64,
+        1 => Just(f64::NAN),
+        1 => Just(f64::INFINITY),
+        1 => Just(f64::NEG_INFINITY),
+        1 => prop_oneof![Just(1e300), Just(-1e300), Just(1e-300), Just(0.0)],
+        1 => any::<f64>(),
+    ]
+}
+
+proptest! {
+    #![proptest_config(config::cases(3000))]
+
+    /// Arbitrary data never panics and always yields a status; a usable answer is finite and
+    /// inside the simple bounds; and the next good solve is not disturbed by the bad one.
+    #[test]
+    fn bad_input_gets_a_status(
+        h in prop::array::uniform4(prop::array::uniform4(wild())),
+        g in prop::array::uniform4(wild()),
+        lb in prop::array::uniform4(wild()),
+        ub in prop::array::uniform4(wild()),
+        a in prop::array::uniform3(prop::array::uniform4(wild())),
+        lba in prop::array::uniform3(wild()),
+        uba in prop::array::uniform3(wild()),
+        diagonal in any::<bool>(),
+    ) {
+        let mut qp = QpProblem::<f64, 4, 3> { h, g, lb, ub, a, lba, uba };
+        if diagonal {
+            // Often convex, so the iterations themselves meet the wild numbers.
+            for i in 0..4 {
+                qp.h[i] = [0.0; 4];
+                qp.h[i][i] = 1.0 + i as f64;
+            }
+        }
+        let mut solver = DenseQpSolver::<f64, 4, 3>::default();
+        let s = *solver.solve(&qp, Start::Cold);
+        let data_finite = qp.h.iter().flatten().chain(&qp.g).chain(qp.a.iter().flatten()).all(|x| x.is_finite());
+        if !data_finite {
+            prop_assert_eq!(s.status, QpStatus::NonFinite);
+        }
+        if s.status.is_usable() {
+            for i in 0..4 {
+                prop_assert!(s.z[i].is_finite());
+                prop_assert!(qp.lb[i] <= s.z[i] && s.z[i] <= qp.ub[i], "z {:?} outside bounds", s.z);
+            }
+        }
+        let mut good = QpProblem::<f64, 4, 3>::unconstrained();
+        for i in 0..4 {
+            good.h[i][i] = 2.0;
+            good.g[i] = -1.0 - i as f64;
+            good.ub[i] = 1.5;
+        }
+        let after = *solver.solve(&good, Start::Previous);
+        let fresh = *DenseQpSolver::<f64, 4, 3>::default().solve(&good, Start::Cold);
+        prop_assert_eq!(after.status, QpStatus::Solved);
+        prop_assert_eq!(after.z, fresh.z);
+    }
+}
+
+fn small_box_qp() -> QpProblem<f64, 3, 1> {
+    let mut qp = QpProblem::<f64, 3, 1>::unconstrained();
+    qp.h = [[4.0, 0.0, 0.0], [1.0, 3.0, 0.0], [0.5, -1.0, 2.0]];
+    qp.h[0][1] = 1.0;
+    qp.h[0][2] = 0.5;
+    qp.h[1][2] = -1.0;
+    qp.g = [-8.0, 6.0, -5.0];
+    qp.lb = [-1.0; 3];
+    qp.ub = [1.0; 3];
+    qp.a = [[1.0, 1.0, 1.0]];
+    qp.uba = [0.5];
+    qp
+}
+
+/// A supplied factor gives the same answer as factorising inside the solve.
+#[test]
+fn supplied_factor_matches() {
+    let qp = small_box_qp();
+    let factor = QpFactor::new(&qp.h).unwrap();
+    let mut a = DenseQpSolver::<f64, 3, 1>::default();
+    let mut b = DenseQpSolver::<f64, 3, 1>::default();
+    let sa = *a.solve(&qp, Start::Cold);
+    let sb = *b.solve_factored(&qp, &factor, Start::Cold);
+    assert_eq!(sa.status, QpStatus::Solved);
+    assert!(
+        sa.active.count() > 0,
+        "the example should have active constraints"
+    );
+    assert_eq!(sa, sb);
+    let reference = witness::solve(&DenseQpData::from(&qp));
+    assert!(rel_inf(&sa.z, &reference.z) <= 1e-8);
+    // Starting from the optimal working set needs no iteration.
+    let warm = sa.active;
+    let sc = *a.solve_factored(&qp, &factor, Start::From(&warm));
+    assert_eq!(sc.iterations, 0);
+    assert!(rel_inf(&sc.z, &sa.z) <= 1e-14);
+}
+
+/// At the iteration cap the iterate is inside the simple bounds and says how far the rows
+/// are from holding.
+#[test]
+fn iteration_cap_keeps_simple_bounds() {
+    let qp = small_box_qp();
+    let full = *DenseQpSolver::<f64, 3, 1>::default().solve(&qp, Start::Cold);
+    assert!(full.iterations >= 2);
+    let mut settings = QpSettings::for_size(3, 1);
+    settings.max_iter = 1;
+    let mut solver = DenseQpSolver::<f64, 3, 1>::new(settings);
+    let s = *solver.solve(&qp, Start::Cold);
+    assert_eq!(s.status, QpStatus::MaxIterations);
+    for i in 0..3 {
+        assert!(qp.lb[i] <= s.z[i] && s.z[i] <= qp.ub[i]);
+    }
+    assert_eq!(s.max_row_violation, qp.max_row_violation(&s.z));
+}
+
+/// An indefinite Hessian is reported, not solved; so is a contradictory bound.
+#[test]
+fn not_convex_and_crossed_bounds() {
+    let mut qp = small_box_qp();
+    qp.h[2][2] = -2.0;
+    assert_eq!(
+        DenseQpSolver::<f64, 3, 1>::default()
+            .solve(&qp, Start::Cold)
+            .status,
+        QpStatus::NotConvex
+    );
+    assert_eq!(QpFactor::new(&qp.h).unwrap_err(), QpStatus::NotConvex);
+    let mut qp = small_box_qp();
+    qp.lb[1] = 2.0;
+    assert_eq!(
+        DenseQpSolver::<f64, 3, 1>::default()
+            .solve(&qp, Start::Cold)
+            .status,
+        QpStatus::Infeasible
+    );
+    let mut qp = small_box_qp();
+    qp.a[0] = [0.0; 3];
+    qp.lba[0] = 1.0;
+    assert_eq!(
+        DenseQpSolver::<f64, 3, 1>::default()
+            .solve(&qp, Start::Cold)
+            .status,
+        QpStatus::Infeasible
+    );
+    assert_eq!(
+        witness::solve(&DenseQpData::from(&qp)).status,
+        ReferenceStatus::Infeasible
+    );
+    let _ = Side::Lower;
+}

@@ -324,6 +324,52 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
                 self.u[i] += du[i];
             }
         }
+        self.refine_stationarity(qp);
+    }
+
+    /// One refinement step of stationarity over the working set: with the residual
+    /// `r = Hz + g - N_W u`, move `z` by `-J2 J2' r` (within the working set's null space, so
+    /// the working-set equations keep holding) and `u` by `R^-1 J1' r`. It removes the error
+    /// `z` inherits from `z_unc` along the flat directions of `H`, which is what limits `f32`.
+    fn refine_stationarity(&mut self, qp: &QpProblem<T, N, M>) {
+        let mut r = qp.g;
+        for (i, ri) in r.iter_mut().enumerate() {
+            for j in 0..N {
+                let hij = if j <= i { qp.h[i][j] } else { qp.h[j][i] };
+                *ri += hij * self.z[j];
+            }
+        }
+        for k in 0..self.q {
+            let e = self.w[k];
+            let sign = if e.side == Side::Upper {
+                -self.u[k]
+            } else {
+                self.u[k]
+            };
+            if e.c < N {
+                r[e.c] -= sign;
+            } else {
+                for (ri, a) in r.iter_mut().zip(qp.a[e.c - N].iter()) {
+                    *ri -= sign * *a;
+                }
+            }
+        }
+        let mut jr = [T::ZERO; N];
+        for (k, col) in self.jc.iter().enumerate() {
+            jr[k] = super::problem::dot(col, &r);
+        }
+        let dz = self.j_times(&jr, self.q, N, -T::ONE);
+        for i in 0..N {
+            self.z[i] += dz[i];
+        }
+        for k in (0..self.q).rev() {
+            let mut s = jr[k];
+            for j in k + 1..self.q {
+                s -= self.r[k][j] * jr[j];
+            }
+            jr[k] = s / self.r[k][k];
+            self.u[k] += jr[k];
+        }
     }
 
     /// `scale * sum_{k in from..to} J[:,k] x[k]`.

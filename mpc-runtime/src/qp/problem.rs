@@ -240,7 +240,7 @@ impl<T: Real> QpSettings<T> {
         let root = T::EPSILON.sqrt();
         Self {
             max_iter: 4 * (n + m) + 20,
-            primal_tol: root * T::from_f64(1e-1),
+            primal_tol: T::EPSILON * T::from_f64(100.0),
             dependency_tol: root * T::from_f64(1e-2),
             infeasibility_tol: root * T::from_f64(10.0),
         }
