@@ -1,8 +1,8 @@
 //! Runs the embedded (compile-time sized) dense solver on runtime-sized cases.
 //!
 //! Each case is solved by an instance with exactly `N = n` variables and `M` the smallest of
-//! 0, 16 or 56 rows that holds its `m` rows; spare rows are free (infinite bounds), so they
-//! never enter the working set.
+//! 0, 16 or 56 rows that holds its `m` rows (and 8 x 80 for the state-constrained tracker
+//! shape); spare rows are free (infinite bounds), so they never enter the working set.
 
 use mpc_runtime::Real;
 use mpc_runtime::qp::{DenseQpSolver, QpProblem, QpSettings, QpStatus, Start};
@@ -92,7 +92,8 @@ pub fn row_capacity(m: usize) -> usize {
     match m {
         0 => 0,
         1..=16 => 16,
-        _ => 56,
+        17..=56 => 56,
+        _ => 80,
     }
 }
 
@@ -104,12 +105,13 @@ macro_rules! dispatch {
                 ($N, 16) => solve_sequence::<$t, $N, 16> $args,
                 ($N, 56) => solve_sequence::<$t, $N, 56> $args,
             )*
+            (8, 80) => solve_sequence::<$t, 8, 80> $args,
             (n, m) => panic!("no dense instance for {n} variables and {m} rows"),
         }
     };
 }
 
-/// Solves a sequence of cases of one size (1 to 16 variables, up to 56 rows) in `T`.
+/// Solves a sequence of cases of one size (1 to 16 variables, up to 56 rows; or 8 x 80) in `T`.
 pub fn solve<T: Real>(cases: &[&DenseQpData], warm: bool, max_iter: Option<usize>) -> Vec<Outcome> {
     let n = cases[0].n();
     let m = cases.iter().map(|c| c.a.len()).max().unwrap_or(0);

@@ -2,4 +2,5 @@
 //! the benchmarks, so that both exercise the same problems.
 
 pub mod dense;
+pub mod mpc_like;
 pub mod qp_cases;

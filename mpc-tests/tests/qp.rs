@@ -361,3 +361,61 @@ fn not_convex_and_crossed_bounds() {
     );
     let _ = Side::Lower;
 }
+
+/// The MPC-shaped QPs the benchmarks replay (the same sequences): each agrees with Clarabel,
+/// warm starts along the sequence agree with cold solves, and the sets hold a fair share of
+/// instances with active bounds (twin thrusters saturating together).
+#[test]
+fn mpc_shaped_qps_agree_with_clarabel() {
+    use mpc_tests::mpc_like::*;
+    let tracker = tracker_steps(7, 200);
+    let families: [(&str, Vec<DenseQpData>); 3] = [
+        (
+            "tracker",
+            tracker.iter().map(|s| tracker_qp(s, false)).collect(),
+        ),
+        (
+            "state_constrained",
+            tracker.iter().map(|s| tracker_qp(s, true)).collect(),
+        ),
+        (
+            "replanner",
+            replanner_steps(11, 200).iter().map(replanner_qp).collect(),
+        ),
+    ];
+    for (name, cases) in families {
+        let (mut active, mut paired) = (0, 0);
+        let refs: Vec<&DenseQpData> = cases.iter().collect();
+        let cold = dense::solve::<f64>(&refs, false, None);
+        let warm = dense::solve::<f64>(&refs, true, None);
+        for ((data, c), w) in cases.iter().zip(&cold).zip(&warm) {
+            let reference = witness::solve(data);
+            assert_eq!(reference.status, ReferenceStatus::Solved, "{name}");
+            assert_eq!(c.status, QpStatus::Solved, "{name}");
+            assert!(
+                rel_inf(&c.z, &reference.z) <= 1e-6,
+                "{name}: {:e}",
+                rel_inf(&c.z, &reference.z)
+            );
+            assert!(rel(c.objective, reference.objective) <= 1e-8, "{name}");
+            assert!(rel_inf(&w.z, &c.z) <= 1e-9, "{name}: warm differs");
+            let at_bound: Vec<bool> = c.y_bounds.iter().map(|y| *y != 0.0).collect();
+            if at_bound.iter().any(|b| *b) || c.y_rows.iter().any(|y| *y != 0.0) {
+                active += 1;
+            }
+            if name != "replanner" && at_bound[0] && at_bound[1] {
+                paired += 1;
+            }
+        }
+        eprintln!(
+            "{name}: {active}/200 with active constraints, {paired} with a twin pair at its bound"
+        );
+        assert!(
+            active >= 40,
+            "{name}: only {active} of 200 have an active constraint"
+        );
+        if name == "tracker" {
+            assert!(paired >= 20, "only {paired} twin pairs at a bound");
+        }
+    }
+}

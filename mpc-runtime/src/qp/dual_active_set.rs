@@ -133,12 +133,38 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
     }
 
     /// The iterations proper; `self.jc` holds `L^-T` (by columns) on entry.
+    ///
+    /// Two phases. First, Goldfarb and Idnani's iterations with incremental updates of the
+    /// point and multipliers, adding constraints violated by more than `coarse_tol`. Then the
+    /// end game: the point is recomputed from the factorisation with refinement (`refresh`),
+    /// constraints violated by more than `primal_tol` are added, each addition followed by
+    /// another refresh. Verdicts (optimal; a dependent violated constraint that suggests
+    /// infeasibility) are only taken on a refreshed point, so incremental rounding does not
+    /// decide the outcome, and rounding-level violations do not drive the fast phase into
+    /// degenerate cycles.
     fn run(&mut self, qp: &QpProblem<T, N, M>, warm: Option<&ActiveSet<N, M>>) -> QpStatus {
         self.iterations = 0;
         let z_unc = self.initial_point(qp, warm);
         let max_iter = self.settings.max_iter;
-        loop {
-            let Some((p, side)) = self.most_violated(qp) else {
+        let mut end_game = false;
+        // With an empty working set the point is z_unc itself: nothing to refresh.
+        let mut fresh = self.q == 0;
+        // A restart before an infeasibility verdict happens once per candidate constraint
+        // (until one is added), so a genuinely infeasible problem ends.
+        let mut restarted_for = None;
+        'outer: loop {
+            let tol = if end_game {
+                self.settings.primal_tol
+            } else {
+                self.settings.coarse_tol
+            };
+            let Some((p, side)) = self.most_violated(qp, tol) else {
+                if !fresh {
+                    self.refresh(qp, &z_unc);
+                    fresh = true;
+                    end_game = true;
+                    continue;
+                }
                 return QpStatus::Solved;
             };
             if self.iterations >= max_iter {
@@ -161,17 +187,33 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
                 };
                 let t = t1.min(t2);
                 if t == T::INFINITY {
-                    let (lo, hi) = qp.sides(p);
+                    // p depends on the working set and no multiplier can be released: a
+                    // proof of infeasibility if p's miss is real. A clear miss decides at
+                    // once. A small one may be rounding accumulated on the way: restart
+                    // from the optimum of the current working set (without p), solved
+                    // afresh, and decide when p comes back (once per p, so that the
+                    // iterations end).
                     let bound = if side == Side::Upper { hi } else { lo };
                     let miss = -self.slack(qp, p, side);
-                    if miss > self.settings.infeasibility_tol * T::ONE.max(bound.abs()) {
+                    let tol = self.settings.infeasibility_tol * T::ONE.max(bound.abs());
+                    let clear = miss > tol * T::from_f64(1e3);
+                    if !clear && !fresh && restarted_for != Some(p) {
+                        restarted_for = Some(p);
+                        self.solve_working_set(qp, &z_unc);
+                        self.refresh(qp, &z_unc);
+                        fresh = true;
+                        end_game = true;
+                        continue 'outer;
+                    }
+                    if miss > tol {
                         return QpStatus::Infeasible;
                     }
                     self.passed.set(p, side);
                     self.passed_any = true;
-                    break;
+                    continue 'outer;
                 }
                 self.iterations += 1;
+                fresh = false;
                 if independent {
                     for i in 0..N {
                         self.z[i] += t * self.step[i];
@@ -190,16 +232,12 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
                         },
                         u_p,
                     );
-                    // A full step ends at the optimum over the new working set: recompute it
-                    // from the factorisation, so rounding from the incremental updates does
-                    // not accumulate over a long, degenerate path.
-                    self.solve_working_set(qp, &z_unc);
-                    for k in 0..self.q {
-                        if !self.w[k].equality {
-                            self.u[k] = self.u[k].max(T::ZERO);
-                        }
+                    restarted_for = None;
+                    if end_game {
+                        self.refresh(qp, &z_unc);
+                        fresh = true;
                     }
-                    break;
+                    continue 'outer;
                 }
                 // `t1` finite here, so a blocking constraint exists.
                 if let Some(l) = blocking {
@@ -208,6 +246,42 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
                 if self.iterations >= max_iter {
                     return QpStatus::MaxIterations;
                 }
+            }
+        }
+    }
+
+    /// Refines point and multipliers of the current working set (at its optimum): one step
+    /// on the working-set equations, then stationarity solved afresh. Should that reveal an
+    /// inequality multiplier clearly of the wrong sign (the incremental path drifted, which
+    /// happens on degenerate ill-conditioned problems), the constraint is dropped and the
+    /// smaller working set solved again, as a warm start does; tiny negatives are rounding
+    /// and clamped at zero. With an empty working set the point is `z_unc` itself.
+    fn refresh(&mut self, qp: &QpProblem<T, N, M>, z_unc: &[T; N]) {
+        loop {
+            if self.q == 0 {
+                self.z = *z_unc;
+                return;
+            }
+            self.correct_working_set(qp);
+            self.refine_stationarity(qp);
+            let scale = self.u[..self.q].iter().fold(T::ONE, |m, u| m.max(u.abs()));
+            let floor = -self.settings.coarse_tol * scale;
+            let mut worst = None;
+            let mut most_negative = floor;
+            for k in 0..self.q {
+                if !self.w[k].equality && self.u[k] < most_negative {
+                    most_negative = self.u[k];
+                    worst = Some(k);
+                }
+            }
+            let Some(k) = worst else { break };
+            self.drop(k);
+            self.iterations += 1;
+            self.solve_working_set(qp, z_unc);
+        }
+        for k in 0..self.q {
+            if !self.w[k].equality {
+                self.u[k] = self.u[k].max(T::ZERO);
             }
         }
     }
@@ -290,69 +364,55 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
     }
 
     /// Multipliers and point of the equality-constrained problem over the working set:
-    /// `R'R u = b_W - N_W' z_unc`, `z = z_unc + J1 R u`, then one step of iterative
-    /// refinement of the working-set equations. The refinement matters when `|z_unc|` is
-    /// much larger than `|z|` (ill-conditioned `H`, large multipliers): the first formula
-    /// then cancels digits, and without it the working set is met only to `eps |z_unc|`.
+    /// `R'R u = b_W - N_W' z_unc`, `z = z_unc + J1 R u`.
     fn solve_working_set(&mut self, qp: &QpProblem<T, N, M>, z_unc: &[T; N]) {
         self.z = *z_unc;
         self.u = [T::ZERO; N];
-        for _ in 0..2 {
-            let q = self.q;
-            // v = R^-T (b_W - N_W' z), forward substitution.
-            let mut v = [T::ZERO; N];
-            for k in 0..q {
-                let e = self.w[k];
-                let mut s = -slack_at(qp, e.c, e.side, &self.z);
-                for i in 0..k {
-                    s -= self.r[i][k] * v[i];
-                }
-                v[k] = s / self.r[k][k];
-            }
-            // u += R^-1 v, back substitution.
-            let mut du = [T::ZERO; N];
-            for k in (0..q).rev() {
-                let mut s = v[k];
-                for j in k + 1..q {
-                    s -= self.r[k][j] * du[j];
-                }
-                du[k] = s / self.r[k][k];
-            }
-            let dz = self.j_times(&v, 0, q, T::ONE);
-            for i in 0..N {
-                self.z[i] += dz[i];
-                self.u[i] += du[i];
-            }
-        }
-        self.refine_stationarity(qp);
+        self.correct_working_set(qp);
     }
 
-    /// One refinement step of stationarity over the working set: with the residual
-    /// `r = Hz + g - N_W u`, move `z` by `-J2 J2' r` (within the working set's null space, so
-    /// the working-set equations keep holding) and `u` by `R^-1 J1' r`. It removes the error
-    /// `z` inherits from `z_unc` along the flat directions of `H`, which is what limits `f32`.
-    fn refine_stationarity(&mut self, qp: &QpProblem<T, N, M>) {
-        let mut r = qp.g;
-        for (i, ri) in r.iter_mut().enumerate() {
-            for j in 0..N {
-                let hij = if j <= i { qp.h[i][j] } else { qp.h[j][i] };
-                *ri += hij * self.z[j];
-            }
-        }
-        for k in 0..self.q {
+    /// Moves `(z, u)` onto the working-set equations: with `v = R^-T (b_W - N_W' z)`,
+    /// `z += J1 v`, `u += R^-1 v`. From `z_unc` this solves the working set's problem; from
+    /// a nearby point it is a step of iterative refinement. The refinement matters when
+    /// `|z_unc|` is much larger than `|z|` (ill-conditioned `H`, large multipliers): the
+    /// first formula then cancels digits, and meets the working set only to `eps |z_unc|`.
+    fn correct_working_set(&mut self, qp: &QpProblem<T, N, M>) {
+        let q = self.q;
+        let mut v = [T::ZERO; N];
+        for k in 0..q {
             let e = self.w[k];
-            let sign = if e.side == Side::Upper {
-                -self.u[k]
-            } else {
-                self.u[k]
-            };
-            if e.c < N {
-                r[e.c] -= sign;
-            } else {
-                for (ri, a) in r.iter_mut().zip(qp.a[e.c - N].iter()) {
-                    *ri -= sign * *a;
-                }
+            let mut s = -slack_at(qp, e.c, e.side, &self.z);
+            for i in 0..k {
+                s -= self.r[i][k] * v[i];
             }
+            v[k] = s / self.r[k][k];
+        }
+        let mut du = [T::ZERO; N];
+        for k in (0..q).rev() {
+            let mut s = v[k];
+            for j in k + 1..q {
+                s -= self.r[k][j] * du[j];
+            }
+            du[k] = s / self.r[k][k];
+        }
+        let dz = self.j_times(&v, 0, q, T::ONE);
+        for i in 0..N {
+            self.z[i] += dz[i];
+            self.u[i] += du[i];
+        }
+    }
+
+    /// Stationarity over the working set, recomputed: with `r = Hz + g`, move `z` by
+    /// `-J2 J2' r` (within the working set's null space, so the working-set equations keep
+    /// holding) and set `u = R^-1 J1' r`, the multipliers that solve `N_W u = Hz + g`. It
+    /// removes the error `z` inherits from `z_unc` along the flat directions of `H` (what
+    /// limits `f32`), and the error the incremental updates accumulate in `u` on long
+    /// degenerate paths. Solving afresh rather than refining the old `u` matters: a
+    /// residual `Hz + g - N_W u` with a badly wrong `u` cancels digits.
+    fn refine_stationarity(&mut self, qp: &QpProblem<T, N, M>) {
+        let mut r = qp.hessian_times(&self.z);
+        for (ri, gi) in r.iter_mut().zip(qp.g.iter()) {
+            *ri += *gi;
         }
         let mut jr = [T::ZERO; N];
         for (k, col) in self.jc.iter().enumerate() {
@@ -365,10 +425,9 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
         for k in (0..self.q).rev() {
             let mut s = jr[k];
             for j in k + 1..self.q {
-                s -= self.r[k][j] * jr[j];
+                s -= self.r[k][j] * self.u[j];
             }
-            jr[k] = s / self.r[k][k];
-            self.u[k] += jr[k];
+            self.u[k] = s / self.r[k][k];
         }
     }
 
@@ -392,8 +451,7 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
     }
 
     /// The most violated constraint outside the working set, and the side it violates.
-    fn most_violated(&self, qp: &QpProblem<T, N, M>) -> Option<(usize, Side)> {
-        let tol = self.settings.primal_tol;
+    fn most_violated(&self, qp: &QpProblem<T, N, M>, tol: T) -> Option<(usize, Side)> {
         let mut best = None;
         let mut worst = T::ZERO;
         for c in 0..N + M {
@@ -421,17 +479,20 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
         slack_at(qp, c, side, &self.z)
     }
 
-    /// `d = J' n` for constraint `c` at `side`; true when `n` is independent of the working set.
+    /// `d = J' n` for constraint `c` at `side`; true when `n` is independent of the working
+    /// set: when the part of `d` outside the working set's span exceeds `dependency_tol`
+    /// times `|d|`.
     fn direction_only(&mut self, qp: &QpProblem<T, N, M>, c: usize, side: Side) -> bool {
         let sign = if side == Side::Upper { -T::ONE } else { T::ONE };
-        for k in 0..N {
-            let jk = &self.jc[k];
-            self.d[k] = sign
-                * if c < N {
-                    jk[c]
-                } else {
-                    super::problem::dot(jk, &qp.a[c - N])
-                };
+        if c < N {
+            for k in 0..N {
+                self.d[k] = sign * self.jc[k][c];
+            }
+        } else {
+            let a = &qp.a[c - N];
+            for k in 0..N {
+                self.d[k] = sign * super::problem::dot(&self.jc[k], a);
+            }
         }
         let total: T = self.d.iter().fold(T::ZERO, |s, x| s + *x * *x);
         let tol = self.settings.dependency_tol;

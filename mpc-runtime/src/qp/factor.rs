@@ -1,6 +1,6 @@
 //! The factor of `H` the dual active-set method starts from.
 
-use super::problem::QpStatus;
+use super::problem::{QpStatus, all_finite};
 use crate::real::Real;
 
 /// `J0 = L^-T`, where `H = L L'` is the Cholesky factorisation of the Hessian.
@@ -42,26 +42,29 @@ pub(crate) fn factorise_into<T: Real, const N: usize>(
     h: &[[T; N]; N],
     out: &mut [[T; N]; N],
 ) -> Result<(), QpStatus> {
+    if !all_finite(h.iter().enumerate().flat_map(|(i, row)| row[..=i].iter())) {
+        return Err(QpStatus::NonFinite);
+    }
     let mut max_diag = T::ZERO;
     for (i, row) in h.iter().enumerate() {
-        if !row[..=i].iter().all(|x| x.is_finite()) {
-            return Err(QpStatus::NonFinite);
-        }
         max_diag = max_diag.max(row[i].abs());
     }
     let pivot_floor = T::EPSILON * max_diag;
+    let mut inv_diag = [T::ZERO; N];
     // Cholesky H = L L', L lower triangular, into `out`.
     for j in 0..N {
         let mut d = h[j][j];
         for k in 0..j {
             d -= out[j][k] * out[j][k];
         }
-        // `!(d > floor)` also catches NaN from overflowing data.
-        if !(d > pivot_floor) || !d.is_finite() {
+        // NaN from overflowing data is caught too.
+        if d.is_nan() || d <= pivot_floor || !d.is_finite() {
             return Err(QpStatus::NotConvex);
         }
         let ljj = d.sqrt();
         out[j][j] = ljj;
+        let inv = T::ONE / ljj;
+        inv_diag[j] = inv;
         for k in j + 1..N {
             out[j][k] = T::ZERO;
         }
@@ -70,20 +73,20 @@ pub(crate) fn factorise_into<T: Real, const N: usize>(
             for k in 0..j {
                 s -= out[i][k] * out[j][k];
             }
-            out[i][j] = s / ljj;
+            out[i][j] = s * inv;
         }
     }
     // L^-1 in place, column by column from the left: column i of the inverse needs only
     // columns >= i of L, which are not yet overwritten, and the entries of its own column
     // above the current row, which already are.
     for i in 0..N {
-        out[i][i] = T::ONE / out[i][i];
+        out[i][i] = inv_diag[i];
         for k in i + 1..N {
             let mut s = out[k][i] * out[i][i];
             for j in i + 1..k {
                 s += out[k][j] * out[j][i];
             }
-            out[k][i] = -s / out[k][k];
+            out[k][i] = -s * inv_diag[k];
         }
     }
     Ok(())

@@ -4,11 +4,12 @@ use crate::real::Real;
 
 /// The data of one QP: `min 1/2 z'Hz + g'z` s.t. `lb <= z <= ub`, `lba <= A z <= uba`.
 ///
-/// Matrices are stored row by row (`a[i]` is row `i` of `A`). Only the lower triangle of `h`
-/// is read. An absent bound is `-INFINITY` (lower) or `INFINITY` (upper).
+/// Matrices are stored row by row (`a[i]` is row `i` of `A`). `h` must be symmetric with both
+/// triangles filled in: the factorisation reads its lower triangle, products read whole rows.
+/// An absent bound is `-INFINITY` (lower) or `INFINITY` (upper).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct QpProblem<T, const N: usize, const M: usize> {
-    /// Hessian, symmetric positive definite.
+    /// Hessian, symmetric positive definite, both triangles stored.
     pub h: [[T; N]; N],
     /// Linear term.
     pub g: [T; N],
@@ -63,16 +64,22 @@ impl<T: Real, const N: usize, const M: usize> QpProblem<T, N, M> {
         if c < N { z[c] } else { dot(&self.a[c - N], z) }
     }
 
-    /// The objective `1/2 z'Hz + g'z`, reading only the lower triangle of `H`.
+    /// `H z`.
+    #[inline]
+    pub fn hessian_times(&self, z: &[T; N]) -> [T; N] {
+        let mut out = [T::ZERO; N];
+        for (o, row) in out.iter_mut().zip(self.h.iter()) {
+            *o = dot(row, z);
+        }
+        out
+    }
+
+    /// The objective `1/2 z'Hz + g'z`.
     pub fn objective(&self, z: &[T; N]) -> T {
+        let hz = self.hessian_times(z);
         let mut f = T::ZERO;
         for i in 0..N {
-            let mut hz = T::ZERO;
-            for j in 0..N {
-                let hij = if j <= i { self.h[i][j] } else { self.h[j][i] };
-                hz += hij * z[j];
-            }
-            f += z[i] * (T::from_f64(0.5) * hz + self.g[i]);
+            f += z[i] * (T::from_f64(0.5) * hz[i] + self.g[i]);
         }
         f
     }
@@ -91,8 +98,13 @@ impl<T: Real, const N: usize, const M: usize> QpProblem<T, N, M> {
     /// needed (matrices, linear term, a lower bound of `+inf`, an upper bound of `-inf`, any
     /// NaN bound), `Err(Infeasible)` for a lower bound above its upper bound.
     pub(crate) fn check(&self) -> Result<(), QpStatus> {
-        let finite_rows = |rows: &[[T; N]]| rows.iter().flatten().all(|x| x.is_finite());
-        if !finite_rows(&self.h) || !finite_rows(&self.a) || !self.g.iter().all(|x| x.is_finite()) {
+        let data = self
+            .h
+            .iter()
+            .flatten()
+            .chain(self.a.iter().flatten())
+            .chain(self.g.iter());
+        if !all_finite(data) {
             return Err(QpStatus::NonFinite);
         }
         let mut infeasible = false;
@@ -109,6 +121,17 @@ impl<T: Real, const N: usize, const M: usize> QpProblem<T, N, M> {
             Ok(())
         }
     }
+}
+
+/// Whether every value is finite, without a branch per value: `x * 0` is 0 for a finite `x`
+/// and NaN otherwise, and NaN sticks in the sum.
+#[inline]
+pub(crate) fn all_finite<'a, T: Real + 'a>(values: impl Iterator<Item = &'a T>) -> bool {
+    let mut acc = T::ZERO;
+    for x in values {
+        acc += *x * T::ZERO;
+    }
+    acc == T::ZERO
 }
 
 #[inline]
@@ -220,8 +243,11 @@ pub struct QpSettings<T> {
     /// Iteration cap (additions and removals of working-set constraints).
     pub max_iter: usize,
     /// A constraint is violated when it misses its bound by more than this, relative to
-    /// `max(1, |bound|)`.
+    /// `max(1, |bound|)`: the accuracy of the answer.
     pub primal_tol: T,
+    /// The same, during the fast first phase of the iterations (see
+    /// [`DenseQpSolver`](super::DenseQpSolver)); at least `primal_tol`.
+    pub coarse_tol: T,
     /// A constraint is linearly dependent on the working set when the part of its normal
     /// outside the working set's span (in the `H^-1` metric) is below this fraction of it.
     pub dependency_tol: T,
@@ -234,13 +260,15 @@ pub struct QpSettings<T> {
 
 impl<T: Real> QpSettings<T> {
     /// Defaults for `N` variables and `M` rows: a cap of `4 (N + M) + 20`, tolerances
-    /// derived from the machine epsilon: primal `sqrt(eps) / 10` (1.5e-9 in `f64`),
-    /// dependency `sqrt(eps) / 100` (1.5e-10), infeasibility `10 sqrt(eps)` (1.5e-7).
+    /// derived from the machine epsilon: primal `100 eps` (2.2e-14 in `f64`), coarse
+    /// `sqrt(eps) / 10` (1.5e-9), dependency `sqrt(eps) / 100` (1.5e-10), infeasibility
+    /// `10 sqrt(eps)` (1.5e-7).
     pub fn for_size(n: usize, m: usize) -> Self {
         let root = T::EPSILON.sqrt();
         Self {
             max_iter: 4 * (n + m) + 20,
             primal_tol: T::EPSILON * T::from_f64(100.0),
+            coarse_tol: root * T::from_f64(1e-1),
             dependency_tol: root * T::from_f64(1e-2),
             infeasibility_tol: root * T::from_f64(10.0),
         }

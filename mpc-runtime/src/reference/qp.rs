@@ -132,33 +132,7 @@ pub struct ReferenceQpSolution {
 /// is kept only when its KKT residual is smaller than Clarabel's.
 pub fn solve(data: &DenseQpData) -> ReferenceQpSolution {
     let n = data.n();
-    let p = upper_triangle(&data.h);
-    // Constraint rows: (coefficients, rhs, constraint index, sign of its multiplier in y).
-    let mut eq_rows = Vec::new();
-    let mut ineq_rows = Vec::new();
-    for c in 0..data.constraints() {
-        let coeffs = constraint_row(data, c);
-        let (_, lo, hi) = data.constraint(c, &vec![0.0; n]);
-        if lo == hi {
-            eq_rows.push((coeffs, hi, c, 1.0));
-            continue;
-        }
-        if hi.is_finite() {
-            ineq_rows.push((coeffs.clone(), hi, c, 1.0));
-        }
-        if lo.is_finite() {
-            let neg: Vec<f64> = coeffs.iter().map(|x| -x).collect();
-            ineq_rows.push((neg, -lo, c, -1.0));
-        }
-    }
-    let cones = [
-        SupportedConeT::ZeroConeT(eq_rows.len()),
-        SupportedConeT::NonnegativeConeT(ineq_rows.len()),
-    ];
-    let rows: Vec<_> = eq_rows.into_iter().chain(ineq_rows).collect();
-    let a = csc_from_rows(n, rows.iter().map(|r| r.0.as_slice()));
-    let b: Vec<f64> = rows.iter().map(|r| r.1).collect();
-
+    let form = ClarabelForm::new(data);
     // Interior-point iterates approach a weakly active constraint (zero multiplier) only as
     // the square root of the gap, so the first attempts ask for gaps near rounding.
     let attempts: [DefaultSettings<f64>; 4] = [
@@ -184,7 +158,7 @@ pub fn solve(data: &DenseQpData) -> ReferenceQpSolution {
     let mut said_infeasible = false;
     let mut last = String::new();
     for (k, settings) in attempts.into_iter().enumerate() {
-        let mut solver = match DefaultSolver::new(&p, &data.g, &a, &b, &cones, settings) {
+        let mut solver = match form.solver(settings) {
             Ok(s) => s,
             Err(e) => {
                 last = e.to_string();
@@ -196,8 +170,8 @@ pub fn solve(data: &DenseQpData) -> ReferenceQpSolution {
         match status {
             SolverStatus::Solved => {
                 let mut y = vec![0.0; data.constraints()];
-                for (row, dual) in rows.iter().zip(&solver.solution.z) {
-                    y[row.2] += row.3 * dual;
+                for ((c, sign), dual) in form.duals.iter().zip(&solver.solution.z) {
+                    y[*c] += sign * dual;
                 }
                 let mut z = solver.solution.x.clone();
                 let polished = polish(data, &z, &y);
@@ -255,9 +229,7 @@ fn polish(data: &DenseQpData, z: &[f64], y: &[f64]) -> Option<(Vec<f64>, Vec<f64
     let mut held = Vec::new();
     for (c, &yc) in y.iter().enumerate() {
         let (v, lo, hi) = data.constraint(c, z);
-        if lo == hi {
-            held.push((c, lo));
-        } else if lo.is_finite() && v - lo < -yc {
+        if lo == hi || (lo.is_finite() && v - lo < -yc) {
             held.push((c, lo));
         } else if hi.is_finite() && hi - v < yc {
             held.push((c, hi));
@@ -303,6 +275,70 @@ fn polish(data: &DenseQpData, z: &[f64], y: &[f64]) -> Option<(Vec<f64>, Vec<f64
         py[c] += x[n + r];
     }
     Some((pz, py))
+}
+
+/// The QP in Clarabel's form `min 1/2 x'Px + q'x`, `Ax + s = b`, `s` in the cones: `P` the
+/// upper triangle of `H`; an equality (`lo == hi`) as a zero-cone row; each finite side of an
+/// inequality as a non-negative-cone row.
+pub struct ClarabelForm {
+    /// Upper triangle of `H`.
+    pub p: CscMatrix<f64>,
+    /// Linear term.
+    pub q: Vec<f64>,
+    /// Constraint matrix: zero-cone rows first.
+    pub a: CscMatrix<f64>,
+    /// Right-hand side.
+    pub b: Vec<f64>,
+    /// Zero cone, then non-negative cone.
+    pub cones: [SupportedConeT<f64>; 2],
+    /// For each row: the constraint it comes from (bounds first) and the sign of its dual in
+    /// the multiplier `y` of `Hz + g + y = 0`.
+    pub duals: Vec<(usize, f64)>,
+}
+
+impl ClarabelForm {
+    /// Builds the form of `data`.
+    pub fn new(data: &DenseQpData) -> Self {
+        let n = data.n();
+        let zero = vec![0.0; n];
+        let (mut eq, mut ineq) = (Vec::new(), Vec::new());
+        for c in 0..data.constraints() {
+            let coeffs = constraint_row(data, c);
+            let (_, lo, hi) = data.constraint(c, &zero);
+            if lo == hi {
+                eq.push((coeffs, hi, c, 1.0));
+                continue;
+            }
+            if hi.is_finite() {
+                ineq.push((coeffs.clone(), hi, c, 1.0));
+            }
+            if lo.is_finite() {
+                let neg: Vec<f64> = coeffs.iter().map(|x| -x).collect();
+                ineq.push((neg, -lo, c, -1.0));
+            }
+        }
+        let cones = [
+            SupportedConeT::ZeroConeT(eq.len()),
+            SupportedConeT::NonnegativeConeT(ineq.len()),
+        ];
+        let rows: Vec<_> = eq.into_iter().chain(ineq).collect();
+        Self {
+            p: upper_triangle(&data.h),
+            q: data.g.clone(),
+            a: csc_from_rows(n, rows.iter().map(|r| r.0.as_slice())),
+            b: rows.iter().map(|r| r.1).collect(),
+            cones,
+            duals: rows.iter().map(|r| (r.2, r.3)).collect(),
+        }
+    }
+
+    /// A Clarabel solver for this form.
+    pub fn solver(
+        &self,
+        settings: DefaultSettings<f64>,
+    ) -> Result<DefaultSolver<f64>, clarabel::solver::SolverError> {
+        DefaultSolver::new(&self.p, &self.q, &self.a, &self.b, &self.cones, settings)
+    }
 }
 
 fn tight(tol: f64) -> DefaultSettingsBuilder<f64> {
