@@ -19,6 +19,9 @@ impl<T: Real, const N: usize> QpFactor<T, N> {
     /// Factorises `H` (reading its lower triangle). `Err(NonFinite)` for a non-finite entry,
     /// `Err(NotConvex)` when a pivot is not positive relative to the largest diagonal entry.
     pub fn new(h: &[[T; N]; N]) -> Result<Self, QpStatus> {
+        if !h.iter().all(|row| all_finite(row)) {
+            return Err(QpStatus::NonFinite);
+        }
         let mut l_inv = [[T::ZERO; N]; N];
         factorise_into(h, &mut l_inv)?;
         Ok(Self { l_inv })
@@ -35,16 +38,14 @@ impl<T: Real, const N: usize> QpFactor<T, N> {
     }
 }
 
-/// Writes the rows of `L^-1` into `out`. Works in place (the Cholesky factor is formed in
+/// Writes the rows of `L^-1` into `out`; `h` is assumed finite (a non-finite entry shows
+/// as a failed pivot, `NotConvex`). Works in place (the Cholesky factor is formed in
 /// `out`, then inverted there), so a solver factorises straight into its workspace and no
 /// N x N temporary lands on the stack.
 pub(crate) fn factorise_into<T: Real, const N: usize>(
     h: &[[T; N]; N],
     out: &mut [[T; N]; N],
 ) -> Result<(), QpStatus> {
-    if !all_finite(h.iter().enumerate().flat_map(|(i, row)| row[..=i].iter())) {
-        return Err(QpStatus::NonFinite);
-    }
     let mut max_diag = T::ZERO;
     for (i, row) in h.iter().enumerate() {
         max_diag = max_diag.max(row[i].abs());

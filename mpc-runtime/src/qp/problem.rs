@@ -98,13 +98,10 @@ impl<T: Real, const N: usize, const M: usize> QpProblem<T, N, M> {
     /// needed (matrices, linear term, a lower bound of `+inf`, an upper bound of `-inf`, any
     /// NaN bound), `Err(Infeasible)` for a lower bound above its upper bound.
     pub(crate) fn check(&self) -> Result<(), QpStatus> {
-        let data = self
-            .h
-            .iter()
-            .flatten()
-            .chain(self.a.iter().flatten())
-            .chain(self.g.iter());
-        if !all_finite(data) {
+        let finite = self.h.iter().all(|row| all_finite(row))
+            && self.a.iter().all(|row| all_finite(row))
+            && all_finite(&self.g);
+        if !finite {
             return Err(QpStatus::NonFinite);
         }
         let mut infeasible = false;
@@ -126,7 +123,7 @@ impl<T: Real, const N: usize, const M: usize> QpProblem<T, N, M> {
 /// Whether every value is finite, without a branch per value: `x * 0` is 0 for a finite `x`
 /// and NaN otherwise, and NaN sticks in the sum.
 #[inline]
-pub(crate) fn all_finite<'a, T: Real + 'a>(values: impl Iterator<Item = &'a T>) -> bool {
+pub(crate) fn all_finite<T: Real>(values: &[T]) -> bool {
     let mut acc = T::ZERO;
     for x in values {
         acc += *x * T::ZERO;
