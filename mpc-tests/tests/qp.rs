@@ -1,6 +1,6 @@
 //! The embedded dense QP solver against the Clarabel witness and against known minimisers.
 
-use mpc_runtime::qp::{DenseQpSolver, QpFactor, QpProblem, QpSettings, QpStatus, Side, Start};
+use mpc_runtime::qp::{DenseQpSolver, QpFactor, QpProblem, QpSettings, QpStatus, Start};
 use mpc_runtime::reference::qp::{self as witness, DenseQpData, ReferenceStatus};
 use mpc_tests::dense::{self, Outcome};
 use mpc_tests::qp_cases::{Case, CaseSpec, Infeasibility};
@@ -359,7 +359,6 @@ fn not_convex_and_crossed_bounds() {
         witness::solve(&DenseQpData::from(&qp)).status,
         ReferenceStatus::Infeasible
     );
-    let _ = Side::Lower;
 }
 
 /// The MPC-shaped QPs the benchmarks replay (the same sequences): each agrees with Clarabel,

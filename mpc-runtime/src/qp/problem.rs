@@ -45,9 +45,6 @@ impl<T: Real, const N: usize, const M: usize> QpProblem<T, N, M> {
         }
     }
 
-    /// The total number of constraints: `N` bounds, then `M` rows.
-    pub const CONSTRAINTS: usize = N + M;
-
     /// The two sides of constraint `c` (bounds first, then rows).
     #[inline]
     pub(crate) fn sides(&self, c: usize) -> (T, T) {
