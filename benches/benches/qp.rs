@@ -7,7 +7,7 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use mpc_benches::{INSTANCES, clarabel_solve};
-use mpc_runtime::qp::{DenseQpSolver, QpProblem, Start};
+use mpc_runtime::qp::{DenseQpSolver, QpFactor, QpProblem, Start};
 use mpc_runtime::reference::qp::DenseQpData;
 use mpc_tests::dense::to_problem;
 use mpc_tests::mpc_like::{replanner_qp, replanner_steps, tracker_qp, tracker_steps};
@@ -27,6 +27,20 @@ fn group<const N: usize, const M: usize>(c: &mut Criterion, name: &str, data: Ve
         b.iter(|| {
             k = (k + 1) % INSTANCES;
             solver.solve(black_box(&problems[k]), Start::Previous).z[0]
+        })
+    });
+    // The factor of H supplied, as generated code does when H is time-invariant: what the
+    // iterations cost without the Cholesky factorisation and inversion.
+    let factors: Vec<QpFactor<f64, N>> = problems
+        .iter()
+        .map(|p| QpFactor::new(&p.h).expect("convex"))
+        .collect();
+    g.bench_function("dense_factored", |b| {
+        b.iter(|| {
+            k = (k + 1) % INSTANCES;
+            solver
+                .solve_factored(black_box(&problems[k]), &factors[k], Start::Cold)
+                .z[0]
         })
     });
     g.bench_function("clarabel", |b| {

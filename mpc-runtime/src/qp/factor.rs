@@ -38,10 +38,10 @@ impl<T: Real, const N: usize> QpFactor<T, N> {
     }
 }
 
-/// Writes the rows of `L^-1` into `out`; `h` is assumed finite (a non-finite entry shows
-/// as a failed pivot, `NotConvex`). Works in place (the Cholesky factor is formed in
-/// `out`, then inverted there), so a solver factorises straight into its workspace and no
-/// N x N temporary lands on the stack.
+/// Writes the rows of `L_chol^-1` (`H = L_chol L_chol'`) into `out`; `h` is assumed finite
+/// (a non-finite entry shows as a failed pivot, `NotConvex`). Works in place (the `LDL'`
+/// factor is formed in `out`, then inverted and scaled there), so a solver factorises
+/// straight into its workspace and no N x N temporary lands on the stack.
 pub(crate) fn factorise_into<T: Real, const N: usize>(
     h: &[[T; N]; N],
     out: &mut [[T; N]; N],
@@ -51,43 +51,54 @@ pub(crate) fn factorise_into<T: Real, const N: usize>(
         max_diag = max_diag.max(row[i].abs());
     }
     let pivot_floor = T::EPSILON * max_diag;
-    let mut inv_diag = [T::ZERO; N];
-    // Cholesky H = L L', L lower triangular, into `out`.
+    // H = L D L' with L unit lower triangular (into `out`), then L_chol^-1 = D^-1/2 L^-1.
+    // The LDL' form keeps square roots off the critical path: one division per column is
+    // all the recurrence waits for, and the N square roots at the end are independent.
+    let mut d_of = [T::ZERO; N];
+    let mut inv_d = [T::ZERO; N];
+    let mut w = [T::ZERO; N];
     for j in 0..N {
         let mut d = h[j][j];
         for k in 0..j {
-            d -= out[j][k] * out[j][k];
+            w[k] = out[j][k] * d_of[k];
+            d -= out[j][k] * w[k];
         }
         // NaN from overflowing data is caught too.
         if d.is_nan() || d <= pivot_floor || !d.is_finite() {
             return Err(QpStatus::NotConvex);
         }
-        let ljj = d.sqrt();
-        out[j][j] = ljj;
-        let inv = T::ONE / ljj;
-        inv_diag[j] = inv;
+        let inv = T::ONE / d;
+        d_of[j] = d;
+        inv_d[j] = inv;
+        out[j][j] = T::ONE;
         for k in j + 1..N {
             out[j][k] = T::ZERO;
         }
         for i in j + 1..N {
             let mut s = h[i][j];
             for k in 0..j {
-                s -= out[i][k] * out[j][k];
+                s -= out[i][k] * w[k];
             }
             out[i][j] = s * inv;
         }
     }
-    // L^-1 in place, column by column from the left: column i of the inverse needs only
-    // columns >= i of L, which are not yet overwritten, and the entries of its own column
-    // above the current row, which already are.
+    // L^-1 in place (unit diagonal, so no division), column by column from the left:
+    // column i of the inverse needs only columns >= i of L, which are not yet overwritten,
+    // and the entries of its own column above the current row, which already are.
     for i in 0..N {
-        out[i][i] = inv_diag[i];
         for k in i + 1..N {
-            let mut s = out[k][i] * out[i][i];
+            let mut s = out[k][i];
             for j in i + 1..k {
                 s += out[k][j] * out[j][i];
             }
-            out[k][i] = -s * inv_diag[k];
+            out[k][i] = -s;
+        }
+    }
+    // Row k of L_chol^-1 is row k of L^-1 over sqrt(d_k).
+    for (row, inv) in out.iter_mut().zip(inv_d.iter()) {
+        let scale = inv.sqrt();
+        for x in row.iter_mut() {
+            *x *= scale;
         }
     }
     Ok(())

@@ -129,7 +129,8 @@ pub struct ReferenceQpSolution {
 /// is polished as OSQP does: the constraints Clarabel's answer holds active (slack below the
 /// multiplier's magnitude) become equalities, the KKT system of that equality-constrained
 /// problem is solved directly (LU of the regularised system, then refinement), and the result
-/// is kept only when its KKT residual is smaller than Clarabel's.
+/// is kept when its KKT residual is smaller than Clarabel's or below 1e-11; a guess that proves
+/// inconsistent is corrected a few times first (see `polish`).
 pub fn solve(data: &DenseQpData) -> ReferenceQpSolution {
     let n = data.n();
     let form = ClarabelForm::new(data);
@@ -175,8 +176,10 @@ pub fn solve(data: &DenseQpData) -> ReferenceQpSolution {
                 }
                 let mut z = solver.solution.x.clone();
                 let polished = polish(data, &z, &y);
+                // Both may be at rounding level; the direct solve is then still the more
+                // accurate along flat directions of H, where the KKT residual is blind.
                 let improves = polished.as_ref().is_some_and(|(pz, py)| {
-                    kkt_of(data, pz, py).max() < kkt_of(data, &z, &y).max()
+                    kkt_of(data, pz, py).max() < kkt_of(data, &z, &y).max().max(1e-11)
                 });
                 if let (true, Some((pz, py))) = (improves, polished) {
                     z = pz;
@@ -220,11 +223,12 @@ fn kkt_of(data: &DenseQpData, z: &[f64], y: &[f64]) -> KktResidual {
     kkt_residual(data, z, &y[..n], &y[n..])
 }
 
-/// The solution of the equality-constrained problem over the constraints `(z, y)` holds
-/// active, or `None` when that KKT system cannot be solved.
+/// Polishes `(z, y)`: guesses the active constraints (slack below the multiplier's size),
+/// solves the problem with them as equalities, then corrects the guess a few times as a
+/// primal active-set method would (release a held constraint whose multiplier has the wrong
+/// sign, hold the most violated one) until the guess is consistent. `None` when a KKT system
+/// cannot be solved.
 fn polish(data: &DenseQpData, z: &[f64], y: &[f64]) -> Option<(Vec<f64>, Vec<f64>)> {
-    use nalgebra::{DMatrix, DVector};
-    let n = data.n();
     // (constraint, value the constraint is held at)
     let mut held = Vec::new();
     for (c, &yc) in y.iter().enumerate() {
@@ -235,6 +239,63 @@ fn polish(data: &DenseQpData, z: &[f64], y: &[f64]) -> Option<(Vec<f64>, Vec<f64
             held.push((c, hi));
         }
     }
+    let mut result = solve_held(data, &held, y.len())?;
+    for _ in 0..2 * y.len().min(16) {
+        let (pz, py) = &result;
+        let y_scale = py.iter().fold(1f64, |m, x| m.max(x.abs()));
+        // The held constraint whose multiplier most clearly has the wrong sign.
+        let wrong = held
+            .iter()
+            .enumerate()
+            .filter_map(|(r, &(c, b))| {
+                let (_, lo, hi) = data.constraint(c, pz);
+                let bad = if lo == hi {
+                    0.0
+                } else if b == lo {
+                    py[c]
+                } else {
+                    -py[c]
+                };
+                (bad > 1e-12 * y_scale).then_some((r, bad))
+            })
+            .max_by(|a, b| a.1.total_cmp(&b.1));
+        if let Some((r, _)) = wrong {
+            held.remove(r);
+        } else {
+            // The constraint outside the guess that is most violated.
+            let violated = (0..y.len())
+                .filter(|c| !held.iter().any(|h| h.0 == *c))
+                .filter_map(|c| {
+                    let (v, lo, hi) = data.constraint(c, pz);
+                    let scale = 1f64.max(v.abs());
+                    if lo - v > 1e-12 * scale {
+                        Some((c, lo, lo - v))
+                    } else if v - hi > 1e-12 * scale {
+                        Some((c, hi, v - hi))
+                    } else {
+                        None
+                    }
+                })
+                .max_by(|a, b| a.2.total_cmp(&b.2));
+            match violated {
+                Some((c, b, _)) => held.push((c, b)),
+                None => break,
+            }
+        }
+        result = solve_held(data, &held, y.len())?;
+    }
+    Some(result)
+}
+
+/// The minimiser and multipliers of the problem with the `held` constraints as equalities
+/// (at the given values) and the others ignored.
+fn solve_held(
+    data: &DenseQpData,
+    held: &[(usize, f64)],
+    constraints: usize,
+) -> Option<(Vec<f64>, Vec<f64>)> {
+    use nalgebra::{DMatrix, DVector};
+    let n = data.n();
     let k = held.len();
     let mut kkt = DMatrix::<f64>::zeros(n + k, n + k);
     let mut rhs = DVector::<f64>::zeros(n + k);
@@ -270,7 +331,7 @@ fn polish(data: &DenseQpData, z: &[f64], y: &[f64]) -> Option<(Vec<f64>, Vec<f64
     }
     let pz: Vec<f64> = x.rows(0, n).iter().copied().collect();
     // Hz + g + N'w = 0 in the system above, so w is the multiplier in our convention.
-    let mut py = vec![0.0; y.len()];
+    let mut py = vec![0.0; constraints];
     for (r, &(c, _)) in held.iter().enumerate() {
         py[c] += x[n + r];
     }
@@ -406,7 +467,10 @@ pub struct KktResidual {
     pub primal: f64,
     /// Largest multiplier on a side that is absent, relative to `max(1, |y|_inf)`.
     pub dual: f64,
-    /// Largest `|y_i| * gap_i`, relative to `max(1, |y|_inf) * max(1, |value|, |bound|)`.
+    /// Largest `min(|y_i| / max(1, |y|_inf), gap_i / max(1, |value|, |bound|))`: a constraint
+    /// with a multiplier must be at its bound. The minimum, not the product: a product of two
+    /// 1e-6 numbers would pass a point 1e-6 from the minimiser that holds a weakly active
+    /// constraint off its bound with a small multiplier.
     pub complementarity: f64,
 }
 
