@@ -159,9 +159,11 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
                 self.settings.coarse_tol
             };
             let Some((p, side)) = self.most_violated(qp, tol) else {
-                if !fresh {
-                    self.refresh(qp, &z_unc);
-                    fresh = true;
+                if !end_game {
+                    if !fresh {
+                        self.refresh(qp, &z_unc);
+                        fresh = true;
+                    }
                     end_game = true;
                     continue;
                 }
@@ -290,12 +292,21 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
     /// inequalities whose multiplier has the wrong sign dropped until the point is dual
     /// feasible (which is all the dual method needs to start from).
     fn initial_point(&mut self, qp: &QpProblem<T, N, M>, warm: Option<&ActiveSet<N, M>>) -> [T; N] {
-        // z = -H^-1 g = -J J' g.
+        // z = -H^-1 g = -J J' g, with J = L^-T still triangular (column k of J, row k of
+        // L^-1, is zero below entry k), so each product takes half the work.
         let mut jg = [T::ZERO; N];
         for (k, col) in self.jc.iter().enumerate() {
-            jg[k] = super::problem::dot(col, &qp.g);
+            for i in 0..=k {
+                jg[k] += col[i] * qp.g[i];
+            }
         }
-        let z_unc = self.j_times(&jg, 0, N, -T::ONE);
+        let mut z_unc = [T::ZERO; N];
+        for (k, col) in self.jc.iter().enumerate() {
+            let c = -jg[k];
+            for i in 0..=k {
+                z_unc[i] += col[i] * c;
+            }
+        }
         self.z = z_unc;
         self.q = 0;
         self.member = ActiveSet::default();
