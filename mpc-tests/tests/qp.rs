@@ -324,6 +324,12 @@ fn iteration_cap_keeps_simple_bounds() {
         assert!(qp.lb[i] <= s.z[i] && s.z[i] <= qp.ub[i]);
     }
     assert_eq!(s.max_row_violation, qp.max_row_violation(&s.z));
+    assert!(
+        s.max_row_violation > 0.0,
+        "the capped iterate should still violate the row"
+    );
+    let violated: Vec<(usize, f64)> = qp.row_violations(&s.z).collect();
+    assert_eq!(violated, vec![(0, s.max_row_violation)]);
 }
 
 /// An indefinite Hessian is reported, not solved; so is a contradictory bound.

@@ -83,12 +83,17 @@ impl<T: Real, const N: usize, const M: usize> QpProblem<T, N, M> {
 
     /// The largest violation of a general row by `z` (0 when all hold).
     pub fn max_row_violation(&self, z: &[T; N]) -> T {
-        let mut worst = T::ZERO;
-        for i in 0..M {
+        self.row_violations(z).fold(T::ZERO, |m, (_, v)| m.max(v))
+    }
+
+    /// The general rows `z` violates, with the amount: after `MaxIterations`, the rows that
+    /// may still miss their bounds.
+    pub fn row_violations<'a>(&'a self, z: &'a [T; N]) -> impl Iterator<Item = (usize, T)> + 'a {
+        (0..M).filter_map(move |i| {
             let v = dot(&self.a[i], z);
-            worst = worst.max(self.lba[i] - v).max(v - self.uba[i]);
-        }
-        worst
+            let miss = (self.lba[i] - v).max(v - self.uba[i]);
+            (miss > T::ZERO).then_some((i, miss))
+        })
     }
 
     /// Checks the data: `Err(NonFinite)` for a NaN or infinity where a finite number is
@@ -144,7 +149,8 @@ pub enum QpStatus {
     Solved,
     /// The iteration cap was reached. `z` is the last iterate projected onto the simple
     /// bounds, so `lb <= z <= ub` holds; general rows may still be violated by up to
-    /// `max_row_violation`, and the iterate is the optimum over the current working set only.
+    /// `max_row_violation` (which ones: [`QpProblem::row_violations`]), and the iterate is
+    /// the optimum over the current working set only.
     MaxIterations,
     /// No point satisfies the constraints (a lower bound above its upper bound, or a dual
     /// ray found by the iterations).
