@@ -4,6 +4,7 @@
 //! runs on a microcontroller; everything numeric is generic over [`Real`] (`f64`, `f32`).
 //!
 //! - [`qp`]: the embedded dense QP solver (a Goldfarb–Idnani dual active-set method).
+//! - [`Scalar`]: the number types model equations run in (`f64`, `f32`, [`Dual`]).
 //! - `reference` (feature `reference`, needs `std`): the generic, runtime-sized witness path
 //!   through Clarabel that generated solvers are checked against.
 #![no_std]
@@ -15,8 +16,10 @@ extern crate std;
 
 pub mod qp;
 mod real;
+mod scalar;
 
 #[cfg(feature = "reference")]
 pub mod reference;
 
 pub use real::Real;
+pub use scalar::{Dual, Scalar};
