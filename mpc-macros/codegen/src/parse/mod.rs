@@ -1,0 +1,503 @@
+//! Tokens to a spanned syntax tree, nothing else: which names exist, which sections are
+//! missing or repeated, and what the numbers mean is the model stage's business, so that
+//! every such mistake can point at its token with a message of our own.
+//!
+//! The grammar (`{ }` repeat, `[ ]` optional, quoted tokens literal):
+//!
+//! ```text
+//! spec        = { attribute } [ vis ] "controller" Ident "{" { section } "}"
+//! section     = "states" "{" names "}"
+//!             | "inputs" "{" names "}"
+//!             | "params" "{" Ident "=" number { "," Ident "=" number } [ "," ] "}"
+//!             | "runtime" "{" runtime { "," runtime } [ "," ] "}"
+//!             | "outputs" "{" Ident "=" expr { "," Ident "=" expr } [ "," ] "}"
+//!             | "let" Ident "=" expr ";"
+//!             | "dynamics" ( "continuous" | "discrete" ) "{" Ident "=" expr { "," ... } "}"
+//!             | "discretize" Ident "(" option { "," option } ")" ";"
+//!             | "horizon" "{" option { "," option } "}"
+//!             | "cost" "{" { term } "}"
+//!             | "constraints" "{" { constraint } "}"
+//!             | "solver" Ident [ "(" option { "," option } ")" ] ";"
+//! runtime     = Ident [ "[" int "]" "{" names "}" ]       (a value, or an array of records)
+//! option      = Ident "=" number
+//! term        = Ident [ "[" names "]" ] "weight" weights ";"   (track, terminal, input, ...)
+//! weights     = "diag" "(" number { "," number } ")" | number
+//! constraint  = operands { "<=" operands } [ "soft" "(" number ")" ] ";"
+//! operands    = operand { "," operand }
+//! operand     = number | [ "-" ] Ident | Ident "(" names ")"    (e.g. rate(f1, f2))
+//! names       = Ident { "," Ident } [ "," ]
+//! expr        = sum; sum = product { ("+" | "-") product }; product = unary { ("*" | "/") unary }
+//! unary       = "-" unary | power; power = primary [ "^" int ]
+//! primary     = number | Ident | Ident "(" expr { "," expr } ")" | "(" expr ")"
+//! ```
+
+mod expr;
+
+pub use expr::{BinOp, Expr};
+
+use proc_macro2::Span;
+use syn::parse::{Parse, ParseStream};
+use syn::punctuated::Punctuated;
+use syn::{Attribute, Ident, LitInt, Token, Visibility, braced, bracketed, parenthesized};
+
+use expr::parse_number_literal;
+
+/// A whole `mpc!` specification.
+#[derive(Clone, Debug)]
+pub struct Spec {
+    /// Attributes, doc comments among them, carried to the controller struct.
+    pub attrs: Vec<Attribute>,
+    /// Visibility of the generated items.
+    pub vis: Visibility,
+    /// The `controller` keyword.
+    pub keyword: Ident,
+    /// The controller's name.
+    pub name: Ident,
+    /// The sections, in the order written.
+    pub sections: Vec<Section>,
+}
+
+/// A number with the span of its literal.
+#[derive(Clone, Copy, Debug)]
+pub struct Number {
+    /// Value.
+    pub value: f64,
+    /// Where it was written.
+    pub span: Span,
+}
+
+/// `name = number`.
+#[derive(Clone, Debug)]
+pub struct Setting {
+    /// The name.
+    pub name: Ident,
+    /// The number.
+    pub value: Number,
+}
+
+/// A run-time parameter: a value, or a fixed-capacity array of records.
+#[derive(Clone, Debug)]
+pub struct RuntimeParam {
+    /// Its name.
+    pub name: Ident,
+    /// Capacity and field names, for an array.
+    pub array: Option<(LitInt, Vec<Ident>)>,
+}
+
+/// `name = expr`.
+#[derive(Clone, Debug)]
+pub struct Equation {
+    /// Left-hand side.
+    pub name: Ident,
+    /// Right-hand side.
+    pub expr: Expr,
+}
+
+/// A cost term: `track [x, y] weight diag(1, 2);`, `input weight 0.01;`, ...
+#[derive(Clone, Debug)]
+pub struct CostTerm {
+    /// What kind of term (`track`, `terminal`, `input`, `input_rate`, ...).
+    pub kind: Ident,
+    /// The quantities it applies to, if listed.
+    pub targets: Option<Vec<Ident>>,
+    /// The `weight` keyword.
+    pub weight_keyword: Ident,
+    /// The weights.
+    pub weights: Weights,
+}
+
+/// Weights: a diagonal, or one number for all.
+#[derive(Clone, Debug)]
+pub enum Weights {
+    /// `diag(w1, w2, ...)`, with the span of `diag`.
+    Diagonal(Vec<Number>, Span),
+    /// `w`.
+    Uniform(Number),
+}
+
+/// One operand of a constraint chain.
+#[derive(Clone, Debug)]
+pub enum Operand {
+    /// A number.
+    Number(Number),
+    /// A name (a state, input, output, or a run-time bound), possibly negated.
+    Name {
+        /// The name.
+        name: Ident,
+        /// Written with a leading minus.
+        negated: bool,
+    },
+    /// `f(names)`, e.g. `rate(f1, f2)` for input increments.
+    Call(Ident, Vec<Ident>),
+}
+
+/// `a <= b <= c [soft(w)];` with each of `a`, `b`, `c` a comma-separated list of operands.
+#[derive(Clone, Debug)]
+pub struct Constraint {
+    /// The operand lists between `<=`.
+    pub chain: Vec<Vec<Operand>>,
+    /// `soft(w)`: the `soft` keyword and the weight.
+    pub soft: Option<(Ident, Number)>,
+    /// Where the constraint starts.
+    pub span: Span,
+}
+
+/// A section of the specification, with the span of its keyword.
+#[derive(Clone, Debug)]
+pub enum Section {
+    /// `states { ... }`
+    States(Ident, Vec<Ident>),
+    /// `inputs { ... }`
+    Inputs(Ident, Vec<Ident>),
+    /// `params { name = number, ... }`: compile-time constants.
+    Params(Ident, Vec<Setting>),
+    /// `runtime { ... }`: values given at each solve.
+    Runtime(Ident, Vec<RuntimeParam>),
+    /// `outputs { name = expr, ... }`: tracked expressions of the states.
+    Outputs(Ident, Vec<Equation>),
+    /// `let name = expr;`
+    Let(Ident, Equation),
+    /// `dynamics continuous { ... }` or `dynamics discrete { ... }`.
+    Dynamics {
+        /// `dynamics`.
+        keyword: Ident,
+        /// `continuous` or `discrete`.
+        kind: Ident,
+        /// One equation per state.
+        equations: Vec<Equation>,
+    },
+    /// `discretize method(options);`
+    Discretize {
+        /// `discretize`.
+        keyword: Ident,
+        /// `euler` or `rk4`.
+        method: Ident,
+        /// `dt = ..`, `substeps = ..`.
+        options: Vec<Setting>,
+    },
+    /// `horizon { prediction = .., control = .. }`
+    Horizon(Ident, Vec<Setting>),
+    /// `cost { ... }`
+    Cost(Ident, Vec<CostTerm>),
+    /// `constraints { ... }`
+    Constraints(Ident, Vec<Constraint>),
+    /// `solver mode(options);`
+    Solver {
+        /// `solver`.
+        keyword: Ident,
+        /// `qp`, `ltv`, `rti`, `sqp`.
+        mode: Ident,
+        /// Options such as `max_iter = 10, tol = 1e-6`.
+        options: Vec<Setting>,
+    },
+}
+
+const SECTIONS: &str = "`states`, `inputs`, `params`, `runtime`, `outputs`, `let`, `dynamics`, \
+                        `discretize`, `horizon`, `cost`, `constraints` or `solver`";
+
+impl Parse for Spec {
+    fn parse(input: ParseStream) -> syn::Result<Self> {
+        let attrs = input.call(Attribute::parse_outer)?;
+        let vis: Visibility = input.parse()?;
+        let keyword: Ident = input
+            .parse()
+            .map_err(|e| syn::Error::new(e.span(), "expected `controller Name { ... }`"))?;
+        if keyword != "controller" {
+            return Err(syn::Error::new(
+                keyword.span(),
+                "expected `controller Name { ... }`",
+            ));
+        }
+        let name: Ident = input.parse()?;
+        let body;
+        braced!(body in input);
+        let mut sections = Vec::new();
+        while !body.is_empty() {
+            sections.push(parse_section(&body)?);
+        }
+        if !input.is_empty() {
+            return Err(input.error("one controller per `mpc!`: unexpected tokens after its `}`"));
+        }
+        Ok(Spec {
+            attrs,
+            vis,
+            keyword,
+            name,
+            sections,
+        })
+    }
+}
+
+fn parse_section(input: ParseStream) -> syn::Result<Section> {
+    if input.peek(Token![let]) {
+        let kw: Token![let] = input.parse()?;
+        let keyword = Ident::new("let", kw.span);
+        let eq = parse_equation(input)?;
+        input.parse::<Token![;]>()?;
+        return Ok(Section::Let(keyword, eq));
+    }
+    let keyword: Ident = input
+        .parse()
+        .map_err(|e| syn::Error::new(e.span(), format!("expected a section: {SECTIONS}")))?;
+    let section = match keyword.to_string().as_str() {
+        "states" => Section::States(keyword, braced_names(input)?),
+        "inputs" => Section::Inputs(keyword, braced_names(input)?),
+        "params" => {
+            let content;
+            braced!(content in input);
+            Section::Params(keyword, terminated(&content, parse_setting)?)
+        }
+        "runtime" => {
+            let content;
+            braced!(content in input);
+            Section::Runtime(keyword, terminated(&content, parse_runtime)?)
+        }
+        "outputs" => {
+            let content;
+            braced!(content in input);
+            Section::Outputs(keyword, terminated(&content, parse_equation)?)
+        }
+        "dynamics" => {
+            let kind: Ident = input.parse().map_err(|e| {
+                syn::Error::new(
+                    e.span(),
+                    "expected `continuous` or `discrete` after `dynamics`",
+                )
+            })?;
+            let content;
+            braced!(content in input);
+            let equations = terminated(&content, parse_equation)?;
+            Section::Dynamics {
+                keyword,
+                kind,
+                equations,
+            }
+        }
+        "discretize" => {
+            let method: Ident = input.parse()?;
+            let content;
+            parenthesized!(content in input);
+            let options = terminated(&content, parse_setting)?;
+            input.parse::<Token![;]>()?;
+            Section::Discretize {
+                keyword,
+                method,
+                options,
+            }
+        }
+        "horizon" => {
+            let content;
+            braced!(content in input);
+            Section::Horizon(keyword, terminated(&content, parse_setting)?)
+        }
+        "cost" => {
+            let content;
+            braced!(content in input);
+            let mut terms = Vec::new();
+            while !content.is_empty() {
+                terms.push(parse_cost_term(&content)?);
+            }
+            Section::Cost(keyword, terms)
+        }
+        "constraints" => {
+            let content;
+            braced!(content in input);
+            let mut items = Vec::new();
+            while !content.is_empty() {
+                items.push(parse_constraint(&content)?);
+            }
+            Section::Constraints(keyword, items)
+        }
+        "solver" => {
+            let mode: Ident = input.parse()?;
+            let options = if input.peek(syn::token::Paren) {
+                let content;
+                parenthesized!(content in input);
+                terminated(&content, parse_setting)?
+            } else {
+                Vec::new()
+            };
+            input.parse::<Token![;]>()?;
+            Section::Solver {
+                keyword,
+                mode,
+                options,
+            }
+        }
+        other => {
+            return Err(syn::Error::new(
+                keyword.span(),
+                format!("unknown section `{other}`: expected {SECTIONS}"),
+            ));
+        }
+    };
+    Ok(section)
+}
+
+/// Items separated by commas, a trailing comma allowed.
+fn terminated<T>(
+    input: ParseStream,
+    item: fn(ParseStream) -> syn::Result<T>,
+) -> syn::Result<Vec<T>> {
+    let list: Punctuated<T, Token![,]> = Punctuated::parse_terminated_with(input, item)?;
+    Ok(list.into_iter().collect())
+}
+
+fn braced_names(input: ParseStream) -> syn::Result<Vec<Ident>> {
+    let content;
+    braced!(content in input);
+    terminated(&content, |s| s.parse::<Ident>())
+}
+
+fn parse_setting(input: ParseStream) -> syn::Result<Setting> {
+    let name: Ident = input.parse()?;
+    input.parse::<Token![=]>()?;
+    let negative = input.peek(Token![-]);
+    if negative {
+        input.parse::<Token![-]>()?;
+    }
+    let (value, span) = parse_number_literal(input)
+        .map_err(|e| syn::Error::new(e.span(), format!("expected a number for `{name}`")))?;
+    Ok(Setting {
+        name,
+        value: Number {
+            value: if negative { -value } else { value },
+            span,
+        },
+    })
+}
+
+fn parse_runtime(input: ParseStream) -> syn::Result<RuntimeParam> {
+    let name: Ident = input.parse()?;
+    let array = if input.peek(syn::token::Bracket) {
+        let content;
+        bracketed!(content in input);
+        let capacity: LitInt = content.parse()?;
+        Some((capacity, braced_names(input)?))
+    } else {
+        None
+    };
+    Ok(RuntimeParam { name, array })
+}
+
+fn parse_equation(input: ParseStream) -> syn::Result<Equation> {
+    let name: Ident = input.parse()?;
+    input.parse::<Token![=]>()?;
+    let expr = Expr::parse(input)?;
+    Ok(Equation { name, expr })
+}
+
+fn parse_number(input: ParseStream) -> syn::Result<Number> {
+    let negative = input.peek(Token![-]);
+    if negative {
+        input.parse::<Token![-]>()?;
+    }
+    let (value, span) =
+        parse_number_literal(input).map_err(|e| syn::Error::new(e.span(), "expected a number"))?;
+    Ok(Number {
+        value: if negative { -value } else { value },
+        span,
+    })
+}
+
+fn parse_cost_term(input: ParseStream) -> syn::Result<CostTerm> {
+    let kind: Ident = input.parse()?;
+    let targets = if input.peek(syn::token::Bracket) {
+        let content;
+        bracketed!(content in input);
+        Some(terminated(&content, |s| s.parse::<Ident>())?)
+    } else {
+        None
+    };
+    let weight_keyword: Ident = input
+        .parse()
+        .map_err(|e| syn::Error::new(e.span(), "expected `weight` and the weights"))?;
+    if weight_keyword != "weight" {
+        return Err(syn::Error::new(
+            weight_keyword.span(),
+            "expected `weight` and the weights",
+        ));
+    }
+    let weights = if input.peek(Ident) {
+        let diag: Ident = input.parse()?;
+        if diag != "diag" {
+            return Err(syn::Error::new(
+                diag.span(),
+                "expected `diag(w1, w2, ...)` or a number",
+            ));
+        }
+        let content;
+        parenthesized!(content in input);
+        Weights::Diagonal(terminated(&content, parse_number)?, diag.span())
+    } else {
+        Weights::Uniform(parse_number(input)?)
+    };
+    input.parse::<Token![;]>()?;
+    Ok(CostTerm {
+        kind,
+        targets,
+        weight_keyword,
+        weights,
+    })
+}
+
+fn parse_operand(input: ParseStream) -> syn::Result<Operand> {
+    if input.peek(Token![-]) && input.peek2(Ident) {
+        input.parse::<Token![-]>()?;
+        return Ok(Operand::Name {
+            name: input.parse()?,
+            negated: true,
+        });
+    }
+    if input.peek(Ident) {
+        let name: Ident = input.parse()?;
+        if input.peek(syn::token::Paren) {
+            let content;
+            parenthesized!(content in input);
+            return Ok(Operand::Call(
+                name,
+                terminated(&content, |s| s.parse::<Ident>())?,
+            ));
+        }
+        return Ok(Operand::Name {
+            name,
+            negated: false,
+        });
+    }
+    Ok(Operand::Number(parse_number(input)?))
+}
+
+fn parse_constraint(input: ParseStream) -> syn::Result<Constraint> {
+    let span = input.span();
+    let mut chain = Vec::new();
+    loop {
+        let mut group = vec![parse_operand(input)?];
+        while input.peek(Token![,]) {
+            input.parse::<Token![,]>()?;
+            group.push(parse_operand(input)?);
+        }
+        chain.push(group);
+        if input.peek(Token![<=]) {
+            input.parse::<Token![<=]>()?;
+            continue;
+        }
+        break;
+    }
+    let soft = if input.peek(Ident) {
+        let kw: Ident = input.parse()?;
+        if kw != "soft" {
+            return Err(syn::Error::new(
+                kw.span(),
+                "expected `soft(weight)`, `<=` or `;`",
+            ));
+        }
+        let content;
+        parenthesized!(content in input);
+        let w = parse_number(&content)?;
+        Some((kw, w))
+    } else {
+        None
+    };
+    input.parse::<Token![;]>()?;
+    Ok(Constraint { chain, soft, span })
+}

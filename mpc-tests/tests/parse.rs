@@ -1,0 +1,234 @@
+//! The `mpc!` grammar: a full specification parses into the tree it says, expressions keep
+//! mathematical precedence, and syntax mistakes are errors with our own messages.
+
+use mpc_codegen::parse::{BinOp, Expr, Operand, Section, Spec, Weights};
+use proc_macro2::TokenStream;
+use quote::quote;
+
+fn parse(tokens: TokenStream) -> syn::Result<Spec> {
+    syn::parse2(tokens)
+}
+
+/// DESIGN.md's tracker sketch, extended by run-time parameters and an output.
+fn tracker() -> TokenStream {
+    quote! {
+        /// Tracker of the amphibious spherical robot.
+        pub controller AsrTracker {
+            states { x, y, theta, u, r }
+            inputs { f1, f2, f3, f4 }
+            params { m_u = 0.4212, m_r = 0.0021, d11 = 4.818, d22 = 0.1225,
+                     xu = 4.8276, nr = 3.2702e-4, b = 0.10 }
+            runtime { u_max, obstacles[8] { x, y, radius } }
+            outputs { heading = theta }
+            let fu = f1 + f2 + f3 + f4;
+            let fr = b * (f3 + f4 - f1 - f2);
+            dynamics continuous {
+                x = u * cos(theta),
+                y = u * sin(theta),
+                theta = r,
+                u = (fu - (d11 + xu * abs(u)) * u) / m_u,
+                r = (fr - (d22 + nr * abs(r)) * r) / m_r,
+            }
+            discretize rk4(dt = 0.05, substeps = 5);
+            horizon { prediction = 20, control = 2 }
+            cost {
+                track [x, y, theta] weight diag(100, 100, 10);
+                input weight diag(0.01, 0.01, 0.01, 0.01);
+                input_rate weight 0.1;
+            }
+            constraints {
+                -3.0 <= f1, f2, f3, f4 <= 3.0;
+                -u_max <= u <= u_max soft(1e3);
+                -0.5 <= rate(f1, f2) <= 0.5;
+            }
+            solver sqp(max_iter = 10, tol = 1e-6);
+        }
+    }
+}
+
+#[test]
+fn full_specification_parses() {
+    let spec = parse(tracker()).expect("parses");
+    assert_eq!(spec.name, "AsrTracker");
+    assert_eq!(spec.attrs.len(), 1, "the doc comment is kept");
+    assert_eq!(spec.sections.len(), 13);
+    let mut kinds = Vec::new();
+    for s in &spec.sections {
+        match s {
+            Section::States(_, names) => {
+                assert_eq!(
+                    names.iter().map(|n| n.to_string()).collect::<Vec<_>>(),
+                    ["x", "y", "theta", "u", "r"]
+                );
+                kinds.push("states");
+            }
+            Section::Inputs(_, names) => {
+                assert_eq!(names.len(), 4);
+                kinds.push("inputs");
+            }
+            Section::Params(_, params) => {
+                assert_eq!(params.len(), 7);
+                assert_eq!(params[5].name, "nr");
+                assert_eq!(params[5].value.value, 3.2702e-4);
+                kinds.push("params");
+            }
+            Section::Runtime(_, rt) => {
+                assert_eq!(rt[0].name, "u_max");
+                let (cap, fields) = rt[1].array.as_ref().expect("an array");
+                assert_eq!(cap.base10_parse::<usize>().unwrap(), 8);
+                assert_eq!(fields.len(), 3);
+                kinds.push("runtime");
+            }
+            Section::Outputs(_, eqs) => {
+                assert_eq!(eqs[0].name, "heading");
+                kinds.push("outputs");
+            }
+            Section::Let(_, eq) => {
+                assert!(eq.name == "fu" || eq.name == "fr");
+                kinds.push("let");
+            }
+            Section::Dynamics {
+                kind, equations, ..
+            } => {
+                assert_eq!(kind, "continuous");
+                assert_eq!(equations.len(), 5);
+                kinds.push("dynamics");
+            }
+            Section::Discretize {
+                method, options, ..
+            } => {
+                assert_eq!(method, "rk4");
+                assert_eq!(options[0].value.value, 0.05);
+                assert_eq!(options[1].value.value, 5.0);
+                kinds.push("discretize");
+            }
+            Section::Horizon(_, options) => {
+                assert_eq!(
+                    (options[0].value.value, options[1].value.value),
+                    (20.0, 2.0)
+                );
+                kinds.push("horizon");
+            }
+            Section::Cost(_, terms) => {
+                assert_eq!(terms.len(), 3);
+                assert_eq!(terms[0].kind, "track");
+                assert_eq!(terms[0].targets.as_ref().unwrap().len(), 3);
+                assert!(
+                    matches!(&terms[0].weights, Weights::Diagonal(w, _) if w.len() == 3 && w[2].value == 10.0)
+                );
+                assert!(terms[1].targets.is_none());
+                assert!(matches!(&terms[2].weights, Weights::Uniform(w) if w.value == 0.1));
+                kinds.push("cost");
+            }
+            Section::Constraints(_, items) => {
+                assert_eq!(items.len(), 3);
+                let box_ = &items[0];
+                assert_eq!(box_.chain.len(), 3);
+                assert!(matches!(box_.chain[0][0], Operand::Number(n) if n.value == -3.0));
+                assert_eq!(box_.chain[1].len(), 4);
+                let soft = &items[1];
+                assert!(
+                    matches!(&soft.chain[0][0], Operand::Name { name, negated: true } if name == "u_max")
+                );
+                assert_eq!(soft.soft.as_ref().unwrap().1.value, 1e3);
+                assert!(
+                    matches!(&items[2].chain[1][0], Operand::Call(f, names) if f == "rate" && names.len() == 2)
+                );
+                kinds.push("constraints");
+            }
+            Section::Solver { mode, options, .. } => {
+                assert_eq!(mode, "sqp");
+                assert_eq!(options[1].value.value, 1e-6);
+                kinds.push("solver");
+            }
+        }
+    }
+    assert_eq!(kinds.iter().filter(|k| **k == "let").count(), 2);
+}
+
+/// Evaluates a parsed expression with `x = 2`, `y = 3`.
+fn value(e: &Expr) -> f64 {
+    match e {
+        Expr::Number(x, _) => *x,
+        Expr::Name(n) => match n.to_string().as_str() {
+            "x" => 2.0,
+            "y" => 3.0,
+            other => panic!("unknown {other}"),
+        },
+        Expr::Neg(a, _) => -value(a),
+        Expr::Binary(op, a, b, _) => {
+            let (a, b) = (value(a), value(b));
+            match op {
+                BinOp::Add => a + b,
+                BinOp::Sub => a - b,
+                BinOp::Mul => a * b,
+                BinOp::Div => a / b,
+            }
+        }
+        Expr::Pow(a, n, _) => value(a).powi(*n),
+        Expr::Call(f, args) => match f.to_string().as_str() {
+            "max" => value(&args[0]).max(value(&args[1])),
+            "sqrt" => value(&args[0]).sqrt(),
+            other => panic!("unknown {other}"),
+        },
+    }
+}
+
+#[test]
+fn expressions_keep_mathematical_precedence() {
+    let cases: [(TokenStream, f64); 8] = [
+        (quote!(1 + x * y), 7.0),
+        (quote!((x - 1) ^ 2 + (y - 1) ^ 2), 5.0),
+        (quote!(-x ^ 2), -4.0),
+        (quote!(x ^ -1 * 4), 2.0),
+        (quote!(x ^ (-2)), 0.25),
+        (quote!(y - x - 1), 0.0),
+        (quote!(y / x / 2), 0.75),
+        (quote!(max(x, y) * sqrt(x * 8) - -1.5), 13.5),
+    ];
+    for (tokens, expected) in cases {
+        let text = tokens.to_string();
+        let e = syn::parse::Parser::parse2(Expr::parse, tokens).expect("parses");
+        assert_eq!(value(&e), expected, "{text}");
+    }
+}
+
+#[test]
+fn syntax_mistakes_have_our_messages() {
+    let cases: [(TokenStream, &str); 6] = [
+        (
+            quote!(controller C { states { x } speed { x } }),
+            "unknown section `speed`",
+        ),
+        (
+            quote!(controller C { dynamics { x = 1 } }),
+            "expected `continuous` or `discrete`",
+        ),
+        (
+            quote!(controller C { let a = x^2.5; }),
+            "powers must be integers",
+        ),
+        (
+            quote!(controller C { cost { track [x] 1.0; } }),
+            "expected `weight`",
+        ),
+        (
+            quote!(controller C { params { m = heavy } }),
+            "expected a number for `m`",
+        ),
+        (
+            quote!(
+                struct C {}
+            ),
+            "expected `controller Name { ... }`",
+        ),
+    ];
+    for (tokens, message) in cases {
+        let text = tokens.to_string();
+        let err = parse(tokens).expect_err(&text);
+        assert!(
+            err.to_string().contains(message),
+            "{text}: got `{err}`, expected `{message}`"
+        );
+    }
+}
