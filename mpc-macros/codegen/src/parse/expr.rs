@@ -50,9 +50,15 @@ impl Expr {
         }
     }
 
-    /// Parses an expression.
+    /// Parses an expression; it must end at a `,`, a `;` or the end of its group.
     pub fn parse(input: ParseStream) -> syn::Result<Expr> {
-        parse_sum(input)
+        let e = parse_sum(input)?;
+        if !input.is_empty() && !input.peek(Token![,]) && !input.peek(Token![;]) {
+            return Err(input.error(
+                "unsupported expression: use numbers, names, `+ - * /`, integer powers `^` and function calls",
+            ));
+        }
+        Ok(e)
     }
 }
 
@@ -146,7 +152,7 @@ fn parse_primary(input: ParseStream) -> syn::Result<Expr> {
         parenthesized!(content in input);
         let e = Expr::parse(&content)?;
         if !content.is_empty() {
-            return Err(content.error("unexpected token in parenthesised expression"));
+            return Err(content.error("unsupported expression: one expression per parenthesis"));
         }
         return Ok(e);
     }

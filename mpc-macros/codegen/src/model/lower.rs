@@ -1,0 +1,172 @@
+//! The model's equations as nodes of a symbolic graph: compile-time parameters folded,
+//! `let`s shared, the continuous dynamics discretised.
+
+use crate::parse::{BinOp, Expr};
+use crate::symbolic::{self, Binary, Graph, Id, Unary};
+
+use super::{Discretization, Model, Symbol};
+
+/// The graph of a model and the nodes that matter.
+#[derive(Clone, Debug)]
+pub struct Lowered {
+    /// The graph.
+    pub graph: Graph,
+    /// Graph inputs standing for the states.
+    pub states: Vec<Id>,
+    /// Graph inputs standing for the inputs.
+    pub inputs: Vec<Id>,
+    /// Graph inputs standing for the scalar run-time parameters.
+    pub runtime: Vec<Id>,
+    /// The right-hand sides as declared: `x'` for continuous dynamics, `x+` for discrete.
+    pub rhs: Vec<Id>,
+    /// The discrete map `x+ = F(x, u, p)` over one sample.
+    pub next: Vec<Id>,
+    /// The declared outputs.
+    pub outputs: Vec<Id>,
+}
+
+impl Model {
+    /// Builds the graph: inputs are the states, then the inputs, then the scalar run-time
+    /// parameters, in declaration order.
+    pub fn lower(&self) -> Lowered {
+        let mut g = Graph::new();
+        let states: Vec<Id> = self.states.iter().map(|_| g.input()).collect();
+        let inputs: Vec<Id> = self.inputs.iter().map(|_| g.input()).collect();
+        let scalars = self
+            .runtime
+            .iter()
+            .filter(|r| matches!(r, super::Runtime::Scalar(_)))
+            .count();
+        let runtime: Vec<Id> = (0..scalars).map(|_| g.input()).collect();
+        let rhs = self.right_hand_side(&mut g, &states, &inputs, &runtime);
+        let f = |g: &mut Graph, x: &[Id], u: &[Id]| self.right_hand_side(g, x, u, &runtime);
+        let next = match self.discretization {
+            Discretization::Discrete => rhs.clone(),
+            Discretization::Euler { dt, substeps } => {
+                symbolic::euler(&mut g, &f, &states, &inputs, dt, substeps)
+            }
+            Discretization::Rk4 { dt, substeps } => {
+                symbolic::rk4(&mut g, &f, &states, &inputs, dt, substeps)
+            }
+        };
+        let lets = self.lower_lets(&mut g, &states, &inputs, &runtime);
+        let env = Env {
+            states: &states,
+            inputs: &inputs,
+            runtime: &runtime,
+            lets: &lets,
+            model: self,
+        };
+        let outputs = self
+            .outputs
+            .iter()
+            .map(|(_, e)| env.lower(&mut g, e))
+            .collect();
+        Lowered {
+            graph: g,
+            states,
+            inputs,
+            runtime,
+            rhs,
+            next,
+            outputs,
+        }
+    }
+
+    /// The declared right-hand sides at the given state, input and parameter nodes.
+    fn right_hand_side(&self, g: &mut Graph, x: &[Id], u: &[Id], p: &[Id]) -> Vec<Id> {
+        let lets = self.lower_lets(g, x, u, p);
+        let env = Env {
+            states: x,
+            inputs: u,
+            runtime: p,
+            lets: &lets,
+            model: self,
+        };
+        self.dynamics.iter().map(|e| env.lower(g, e)).collect()
+    }
+
+    fn lower_lets(&self, g: &mut Graph, x: &[Id], u: &[Id], p: &[Id]) -> Vec<Id> {
+        let mut lets = Vec::with_capacity(self.lets.len());
+        for (_, e) in &self.lets {
+            let id = Env {
+                states: x,
+                inputs: u,
+                runtime: p,
+                lets: &lets,
+                model: self,
+            }
+            .lower(g, e);
+            lets.push(id);
+        }
+        lets
+    }
+}
+
+/// The nodes names stand for while lowering.
+struct Env<'a> {
+    states: &'a [Id],
+    inputs: &'a [Id],
+    runtime: &'a [Id],
+    lets: &'a [Id],
+    model: &'a Model,
+}
+
+impl Env<'_> {
+    /// The node of a validated expression.
+    fn lower(&self, g: &mut Graph, e: &Expr) -> Id {
+        match e {
+            Expr::Number(x, _) => g.constant(*x),
+            Expr::Name(n) => match self.model.resolve(n).expect("validated name") {
+                Symbol::State(k) => self.states[k],
+                Symbol::Input(k) => self.inputs[k],
+                Symbol::Constant(v) => g.constant(v),
+                Symbol::Runtime(k) => self.runtime[k],
+                Symbol::Let(k) => self.lets[k],
+                Symbol::Output(_) => unreachable!("outputs are rejected in expressions"),
+            },
+            Expr::Neg(a, _) => {
+                let a = self.lower(g, a);
+                g.neg(a)
+            }
+            Expr::Binary(op, a, b, _) => {
+                let (a, b) = (self.lower(g, a), self.lower(g, b));
+                let op = match op {
+                    BinOp::Add => Binary::Add,
+                    BinOp::Sub => Binary::Sub,
+                    BinOp::Mul => Binary::Mul,
+                    BinOp::Div => Binary::Div,
+                };
+                g.binary(op, a, b)
+            }
+            Expr::Pow(a, n, _) => {
+                let a = self.lower(g, a);
+                g.powi(a, *n)
+            }
+            Expr::Call(f, args) => {
+                let args: Vec<Id> = args.iter().map(|a| self.lower(g, a)).collect();
+                let unary = |op| (op, args[0]);
+                let (op, a) = match f.to_string().as_str() {
+                    "sqrt" => unary(Unary::Sqrt),
+                    "exp" => unary(Unary::Exp),
+                    "ln" => unary(Unary::Ln),
+                    "sin" => unary(Unary::Sin),
+                    "cos" => unary(Unary::Cos),
+                    "tan" => unary(Unary::Tan),
+                    "tanh" => unary(Unary::Tanh),
+                    "abs" => unary(Unary::Abs),
+                    two => {
+                        let op = match two {
+                            "atan2" => Binary::Atan2,
+                            "min" => Binary::Min,
+                            "max" => Binary::Max,
+                            other => unreachable!("validated function {other}"),
+                        };
+                        return g.binary(op, args[0], args[1]);
+                    }
+                };
+                g.unary(op, a)
+            }
+        }
+    }
+}

@@ -1,0 +1,872 @@
+//! The validated problem: every name resolved, every dimension checked, compile-time
+//! parameters folded. Each mistake becomes a `syn::Error` at its token, saying what is wrong
+//! and how to fix it; all mistakes of a specification are reported together.
+
+mod lower;
+
+pub use lower::Lowered;
+
+use proc_macro2::Span;
+use syn::{Attribute, Ident, Visibility};
+
+use crate::parse::{self, CostTerm, Equation, Expr, Operand, Section, Setting, Spec, Weights};
+
+/// Functions expressions may call, with their number of arguments.
+pub const FUNCTIONS: [(&str, usize); 11] = [
+    ("sqrt", 1),
+    ("exp", 1),
+    ("ln", 1),
+    ("sin", 1),
+    ("cos", 1),
+    ("tan", 1),
+    ("tanh", 1),
+    ("abs", 1),
+    ("atan2", 2),
+    ("min", 2),
+    ("max", 2),
+];
+
+/// What a name in an expression stands for.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Symbol {
+    /// State `k`.
+    State(usize),
+    /// Input `k`.
+    Input(usize),
+    /// A compile-time parameter, folded to its value.
+    Constant(f64),
+    /// Scalar run-time parameter `k`.
+    Runtime(usize),
+    /// `let` number `k` (an intermediate expression).
+    Let(usize),
+    /// Output `k`.
+    Output(usize),
+}
+
+/// How the dynamics become a discrete map.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Discretization {
+    /// The equations give `x+` directly.
+    Discrete,
+    /// Explicit Euler.
+    Euler {
+        /// Sample time.
+        dt: f64,
+        /// Steps of `dt / substeps` per sample.
+        substeps: usize,
+    },
+    /// Classical fourth-order Runge–Kutta.
+    Rk4 {
+        /// Sample time.
+        dt: f64,
+        /// Steps of `dt / substeps` per sample.
+        substeps: usize,
+    },
+}
+
+/// A quantity a cost term or a bound applies to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Quantity {
+    /// A state.
+    State(usize),
+    /// A declared output.
+    Output(usize),
+    /// An input.
+    Input(usize),
+    /// The increment of an input (against the previous applied input, then between moves).
+    InputRate(usize),
+}
+
+/// A bound's value.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Limit {
+    /// A literal.
+    Constant(f64),
+    /// Scalar run-time parameter `index`, negated if written `-name`.
+    Runtime {
+        /// Which run-time parameter.
+        index: usize,
+        /// Written `-name`.
+        negated: bool,
+    },
+}
+
+/// A bound on one quantity.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Bound {
+    /// What is bounded.
+    pub quantity: Quantity,
+    /// Lower limit, if any.
+    pub lower: Option<Limit>,
+    /// Upper limit, if any.
+    pub upper: Option<Limit>,
+    /// The l1 weight of its slack, for a soft bound.
+    pub soft: Option<f64>,
+}
+
+/// A weighted least-squares term.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Tracking {
+    /// The tracked quantities (states or outputs).
+    pub targets: Vec<Quantity>,
+    /// One weight per target.
+    pub weights: Vec<f64>,
+}
+
+/// The cost.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Cost {
+    /// Stage tracking of `x_1 .. x_Np` against reference rows `1 .. Np`.
+    pub track: Option<Tracking>,
+    /// Extra weight on `x_Np`.
+    pub terminal: Option<Tracking>,
+    /// Weight per input, once per control move.
+    pub input: Option<Vec<f64>>,
+    /// Weight per input on increments.
+    pub input_rate: Option<Vec<f64>>,
+}
+
+/// The solver mode.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Mode {
+    /// One QP, for a linear model.
+    Qp,
+    /// One QP linearised along the shifted previous solution.
+    Ltv,
+    /// One real-time iteration per call.
+    Rti,
+    /// Sequential quadratic programming.
+    Sqp {
+        /// Iteration cap.
+        max_iter: usize,
+        /// Scaled KKT tolerance.
+        tol: f64,
+    },
+}
+
+/// A run-time parameter.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Runtime {
+    /// One value.
+    Scalar(Ident),
+    /// A fixed-capacity array of records with an active count.
+    Array {
+        /// Its name.
+        name: Ident,
+        /// Capacity.
+        capacity: usize,
+        /// Field names of a record.
+        fields: Vec<Ident>,
+    },
+}
+
+/// The validated problem.
+#[derive(Clone, Debug)]
+pub struct Model {
+    /// Attributes for the controller struct.
+    pub attrs: Vec<Attribute>,
+    /// Visibility of the generated items.
+    pub vis: Visibility,
+    /// Controller name.
+    pub name: Ident,
+    /// State names.
+    pub states: Vec<Ident>,
+    /// Input names.
+    pub inputs: Vec<Ident>,
+    /// Run-time parameters, scalars first in `Symbol::Runtime` numbering.
+    pub runtime: Vec<Runtime>,
+    /// `let` intermediates, in order; each may use the ones before it.
+    pub lets: Vec<(Ident, Expr)>,
+    /// Declared outputs (expressions of states, inputs and parameters).
+    pub outputs: Vec<(Ident, Expr)>,
+    /// One right-hand side per state, in state order.
+    pub dynamics: Vec<Expr>,
+    /// Discretisation.
+    pub discretization: Discretization,
+    /// Prediction horizon `Np`.
+    pub prediction: usize,
+    /// Control moves `Nc` (the last held to `Np`).
+    pub control: usize,
+    /// The cost.
+    pub cost: Cost,
+    /// The bounds.
+    pub bounds: Vec<Bound>,
+    /// The solver mode.
+    pub mode: Mode,
+    /// Compile-time parameters, for name resolution.
+    params: Vec<(Ident, f64)>,
+}
+
+/// Collects errors so that all of a specification's mistakes are reported at once.
+#[derive(Default)]
+struct Errors(Option<syn::Error>);
+
+impl Errors {
+    fn push(&mut self, span: Span, message: impl std::fmt::Display) {
+        let e = syn::Error::new(span, message);
+        match &mut self.0 {
+            Some(all) => all.combine(e),
+            None => self.0 = Some(e),
+        }
+    }
+    fn finish<T>(self, value: T) -> syn::Result<T> {
+        match self.0 {
+            Some(e) => Err(e),
+            None => Ok(value),
+        }
+    }
+}
+
+impl Model {
+    /// Validates a parsed specification.
+    pub fn new(spec: Spec) -> syn::Result<Model> {
+        let mut errors = Errors::default();
+        let mut states: Option<(Ident, Vec<Ident>)> = None;
+        let mut inputs: Option<(Ident, Vec<Ident>)> = None;
+        let mut params = Vec::new();
+        let mut runtime = Vec::new();
+        let mut lets = Vec::new();
+        let mut outputs = Vec::new();
+        let mut dynamics: Option<(Ident, Ident, Vec<Equation>)> = None;
+        let mut discretize: Option<(Ident, Ident, Vec<Setting>)> = None;
+        let mut horizon: Option<(Ident, Vec<Setting>)> = None;
+        let mut cost: Option<(Ident, Vec<CostTerm>)> = None;
+        let mut constraints = Vec::new();
+        let mut solver: Option<(Ident, Ident, Vec<Setting>)> = None;
+        let mut seen: Vec<Ident> = Vec::new();
+        for section in spec.sections {
+            let keyword = section_keyword(&section).clone();
+            let repeatable = keyword == "let" || keyword == "constraints";
+            if !repeatable {
+                if seen.contains(&keyword) {
+                    errors.push(
+                        keyword.span(),
+                        format!("`{keyword}` appears twice: merge it into the first one"),
+                    );
+                    continue;
+                }
+                seen.push(keyword.clone());
+            }
+            match section {
+                Section::States(k, names) => states = Some((k, names)),
+                Section::Inputs(k, names) => inputs = Some((k, names)),
+                Section::Params(_, p) => params = p,
+                Section::Runtime(_, r) => runtime = r,
+                Section::Outputs(_, o) => outputs = o,
+                Section::Let(_, eq) => lets.push(eq),
+                Section::Dynamics {
+                    keyword,
+                    kind,
+                    equations,
+                } => dynamics = Some((keyword, kind, equations)),
+                Section::Discretize {
+                    keyword,
+                    method,
+                    options,
+                } => discretize = Some((keyword, method, options)),
+                Section::Horizon(k, o) => horizon = Some((k, o)),
+                Section::Cost(k, t) => cost = Some((k, t)),
+                Section::Constraints(_, c) => constraints.extend(c),
+                Section::Solver {
+                    keyword,
+                    mode,
+                    options,
+                } => solver = Some((keyword, mode, options)),
+            }
+        }
+        let name_span = spec.name.span();
+        for (present, what, example) in [
+            (states.is_some(), "states", "states { x, v }"),
+            (inputs.is_some(), "inputs", "inputs { f }"),
+            (
+                dynamics.is_some(),
+                "dynamics",
+                "dynamics continuous { x = v, v = f }",
+            ),
+            (
+                horizon.is_some(),
+                "horizon",
+                "horizon { prediction = 20, control = 2 }",
+            ),
+            (cost.is_some(), "cost", "cost { track [x] weight 1.0; }"),
+            (solver.is_some(), "solver", "solver qp;"),
+        ] {
+            if !present {
+                errors.push(
+                    name_span,
+                    format!("missing section `{what}`: add e.g. `{example}`"),
+                );
+            }
+        }
+        let (_, states) = states.unwrap_or_else(|| (spec.keyword.clone(), Vec::new()));
+        let (_, inputs) = inputs.unwrap_or_else(|| (spec.keyword.clone(), Vec::new()));
+
+        // Names: unique across every kind.
+        let mut declared: Vec<&Ident> = Vec::new();
+        let runtime_names: Vec<&Ident> = runtime.iter().map(|r| &r.name).collect();
+        let all = states
+            .iter()
+            .chain(&inputs)
+            .chain(params.iter().map(|p| &p.name))
+            .chain(runtime_names)
+            .chain(lets.iter().map(|l| &l.name))
+            .chain(outputs.iter().map(|o| &o.name));
+        for name in all {
+            if declared.contains(&name) {
+                errors.push(name.span(), format!("`{name}` is declared twice: give each state, input, parameter, `let` and output its own name"));
+            } else {
+                declared.push(name);
+            }
+        }
+
+        let mut model = Model {
+            attrs: spec.attrs,
+            vis: spec.vis,
+            name: spec.name,
+            states,
+            inputs,
+            runtime: Vec::new(),
+            lets: Vec::new(),
+            outputs: Vec::new(),
+            dynamics: Vec::new(),
+            discretization: Discretization::Discrete,
+            prediction: 1,
+            control: 1,
+            cost: Cost::default(),
+            bounds: Vec::new(),
+            mode: Mode::Qp,
+            params: params
+                .iter()
+                .map(|p| (p.name.clone(), p.value.value))
+                .collect(),
+        };
+        for r in runtime {
+            model.runtime.push(match r.array {
+                None => Runtime::Scalar(r.name),
+                Some((capacity, fields)) => match capacity.base10_parse::<usize>() {
+                    Ok(n) if n > 0 => Runtime::Array {
+                        name: r.name,
+                        capacity: n,
+                        fields,
+                    },
+                    _ => {
+                        errors.push(
+                            capacity.span(),
+                            "an array's capacity must be a positive integer",
+                        );
+                        Runtime::Array {
+                            name: r.name,
+                            capacity: 1,
+                            fields,
+                        }
+                    }
+                },
+            });
+        }
+
+        // Expressions, checked in declaration order so a `let` sees only the ones before it.
+        for eq in lets {
+            model.check_expr(&eq.expr, &mut errors);
+            model.lets.push((eq.name, eq.expr));
+        }
+        for eq in outputs {
+            model.check_expr(&eq.expr, &mut errors);
+            model.outputs.push((eq.name, eq.expr));
+        }
+        if let Some((keyword, kind, equations)) = dynamics {
+            model.set_dynamics(keyword, kind, equations, discretize, &mut errors);
+        }
+        if let Some((_, options)) = horizon {
+            model.set_horizon(options, &mut errors);
+        }
+        if let Some((_, terms)) = cost {
+            model.set_cost(terms, &mut errors);
+        }
+        for c in constraints {
+            model.add_constraint(c, &mut errors);
+        }
+        if let Some((_, mode, options)) = solver {
+            model.set_mode(mode, options, &mut errors);
+        }
+        errors.finish(model)
+    }
+
+    /// What `name` refers to, if anything.
+    pub fn resolve(&self, name: &Ident) -> Option<Symbol> {
+        let find = |list: &[Ident]| list.iter().position(|n| n == name);
+        if let Some(k) = find(&self.states) {
+            return Some(Symbol::State(k));
+        }
+        if let Some(k) = find(&self.inputs) {
+            return Some(Symbol::Input(k));
+        }
+        if let Some((_, v)) = self.params.iter().find(|(n, _)| n == name) {
+            return Some(Symbol::Constant(*v));
+        }
+        let scalars: Vec<&Ident> = self
+            .runtime
+            .iter()
+            .filter_map(|r| {
+                if let Runtime::Scalar(n) = r {
+                    Some(n)
+                } else {
+                    None
+                }
+            })
+            .collect();
+        if let Some(k) = scalars.iter().position(|n| *n == name) {
+            return Some(Symbol::Runtime(k));
+        }
+        if let Some(k) = self.lets.iter().position(|(n, _)| n == name) {
+            return Some(Symbol::Let(k));
+        }
+        self.outputs
+            .iter()
+            .position(|(n, _)| n == name)
+            .map(Symbol::Output)
+    }
+
+    fn is_array(&self, name: &Ident) -> bool {
+        self.runtime
+            .iter()
+            .any(|r| matches!(r, Runtime::Array { name: n, .. } if n == name))
+    }
+
+    fn check_expr(&self, e: &Expr, errors: &mut Errors) {
+        match e {
+            Expr::Number(..) => {}
+            Expr::Name(n) => match self.resolve(n) {
+                Some(Symbol::Output(_)) => errors.push(n.span(), format!("`{n}` is an output: outputs can be tracked and bounded, not used in equations")),
+                Some(_) => {}
+                None if self.is_array(n) => errors.push(n.span(), format!("`{n}` is a run-time array: arrays enter penalties, not equations")),
+                None => errors.push(n.span(), format!("unknown name `{n}`: declare it as a state, input, parameter, run-time parameter or `let` (before its use)")),
+            },
+            Expr::Neg(a, _) | Expr::Pow(a, _, _) => self.check_expr(a, errors),
+            Expr::Binary(_, a, b, _) => {
+                self.check_expr(a, errors);
+                self.check_expr(b, errors);
+            }
+            Expr::Call(f, args) => {
+                match FUNCTIONS.iter().find(|(name, _)| f == name) {
+                    None => {
+                        let list: Vec<&str> = FUNCTIONS.iter().map(|(n, _)| *n).collect();
+                        errors.push(f.span(), format!("unsupported function `{f}`: use one of {}", list.join(", ")));
+                    }
+                    Some((_, arity)) if *arity != args.len() => errors.push(
+                        f.span(),
+                        format!("`{f}` takes {arity} argument{}, not {}", if *arity == 1 { "" } else { "s" }, args.len()),
+                    ),
+                    Some(_) => {}
+                }
+                for a in args {
+                    self.check_expr(a, errors);
+                }
+            }
+        }
+    }
+
+    fn set_dynamics(
+        &mut self,
+        keyword: Ident,
+        kind: Ident,
+        equations: Vec<Equation>,
+        discretize: Option<(Ident, Ident, Vec<Setting>)>,
+        errors: &mut Errors,
+    ) {
+        let mut rhs: Vec<Option<Expr>> = vec![None; self.states.len()];
+        for eq in equations {
+            self.check_expr(&eq.expr, errors);
+            match self.states.iter().position(|s| *s == eq.name) {
+                None => errors.push(
+                    eq.name.span(),
+                    format!(
+                        "`{}` is not a state: dynamics give one equation per state",
+                        eq.name
+                    ),
+                ),
+                Some(k) if rhs[k].is_some() => errors.push(
+                    eq.name.span(),
+                    format!("state `{}` has two equations", eq.name),
+                ),
+                Some(k) => rhs[k] = Some(eq.expr),
+            }
+        }
+        for (k, r) in rhs.iter().enumerate() {
+            if r.is_none() {
+                let s = &self.states[k];
+                errors.push(
+                    s.span(),
+                    format!("state `{s}` has no equation in `dynamics`: add `{s} = ...`"),
+                );
+            }
+        }
+        self.dynamics = rhs
+            .into_iter()
+            .map(|r| r.unwrap_or(Expr::Number(0.0, Span::call_site())))
+            .collect();
+        match kind.to_string().as_str() {
+            "discrete" => {
+                if let Some((k, _, _)) = discretize {
+                    errors.push(k.span(), "discrete dynamics need no `discretize`: remove it, or write `dynamics continuous`");
+                }
+                self.discretization = Discretization::Discrete;
+            }
+            "continuous" => {
+                let Some((_, method, options)) = discretize else {
+                    errors.push(keyword.span(), "continuous dynamics need a discretisation: add e.g. `discretize rk4(dt = 0.05, substeps = 5);`");
+                    return;
+                };
+                let mut dt = None;
+                let mut substeps = 1;
+                for o in options {
+                    match o.name.to_string().as_str() {
+                        "dt" if o.value.value > 0.0 && o.value.value.is_finite() => {
+                            dt = Some(o.value.value)
+                        }
+                        "dt" => errors.push(o.value.span, "the step `dt` must be positive"),
+                        "substeps" if o.value.value >= 1.0 && o.value.value.fract() == 0.0 => {
+                            substeps = o.value.value as usize
+                        }
+                        "substeps" => {
+                            errors.push(o.value.span, "`substeps` must be a positive integer")
+                        }
+                        other => errors.push(
+                            o.name.span(),
+                            format!(
+                                "unknown option `{other}`: `discretize` takes `dt` and `substeps`"
+                            ),
+                        ),
+                    }
+                }
+                let Some(dt) = dt else {
+                    errors.push(method.span(), "missing the step: add `dt = ...`");
+                    return;
+                };
+                self.discretization = match method.to_string().as_str() {
+                    "euler" => Discretization::Euler { dt, substeps },
+                    "rk4" => Discretization::Rk4 { dt, substeps },
+                    other => {
+                        errors.push(
+                            method.span(),
+                            format!("unknown method `{other}`: use `euler` or `rk4`"),
+                        );
+                        Discretization::Discrete
+                    }
+                };
+            }
+            other => errors.push(
+                kind.span(),
+                format!("unknown dynamics `{other}`: use `continuous` or `discrete`"),
+            ),
+        }
+    }
+
+    fn set_horizon(&mut self, options: Vec<Setting>, errors: &mut Errors) {
+        let mut prediction = None;
+        let mut control = None;
+        for o in &options {
+            let v = o.value.value;
+            let valid = v >= 1.0 && v.fract() == 0.0 && v <= 10_000.0;
+            match o.name.to_string().as_str() {
+                "prediction" if valid => prediction = Some((v as usize, o.value.span)),
+                "control" if valid => control = Some((v as usize, o.value.span)),
+                "prediction" | "control" => errors.push(
+                    o.value.span,
+                    format!("`{}` must be a positive integer", o.name),
+                ),
+                other => errors.push(
+                    o.name.span(),
+                    format!("unknown option `{other}`: `horizon` takes `prediction` and `control`"),
+                ),
+            }
+        }
+        let Some((np, _)) = prediction else {
+            let span = options.first().map_or(self.name.span(), |o| o.name.span());
+            errors.push(span, "missing `prediction = ...` in `horizon`");
+            return;
+        };
+        let (nc, nc_span) = control.unwrap_or((np, self.name.span()));
+        if nc > np {
+            errors.push(
+                nc_span,
+                format!("the control horizon ({nc}) is longer than the prediction horizon ({np})"),
+            );
+        }
+        self.prediction = np;
+        self.control = nc.min(np);
+    }
+
+    /// A state or output named `name`, for tracking and bounds.
+    fn tracked(&self, name: &Ident) -> Option<Quantity> {
+        match self.resolve(name)? {
+            Symbol::State(k) => Some(Quantity::State(k)),
+            Symbol::Output(k) => Some(Quantity::Output(k)),
+            _ => None,
+        }
+    }
+
+    fn weights(&self, w: &Weights, expected: usize, what: &str, errors: &mut Errors) -> Vec<f64> {
+        let (values, span) = match w {
+            Weights::Uniform(n) => (vec![n.value; expected], n.span),
+            Weights::Diagonal(v, span) => (v.iter().map(|n| n.value).collect(), *span),
+        };
+        if values.len() != expected {
+            errors.push(
+                span,
+                format!(
+                    "{} weights for {expected} {what}: give one weight each",
+                    values.len()
+                ),
+            );
+        }
+        for (k, v) in values.iter().enumerate() {
+            if !(*v >= 0.0 && v.is_finite()) {
+                let s = match w {
+                    Weights::Diagonal(list, _) => list.get(k).map_or(span, |n| n.span),
+                    Weights::Uniform(n) => n.span,
+                };
+                errors.push(s, "weights must be finite and non-negative");
+            }
+        }
+        values
+    }
+
+    fn set_cost(&mut self, terms: Vec<CostTerm>, errors: &mut Errors) {
+        for t in terms {
+            let kind = t.kind.to_string();
+            match kind.as_str() {
+                "track" | "terminal" => {
+                    let Some(targets) = &t.targets else {
+                        errors.push(t.kind.span(), format!("say what `{kind}` applies to: `{kind} [x, y] weight ...`"));
+                        continue;
+                    };
+                    let mut q = Vec::new();
+                    for n in targets {
+                        match self.tracked(n) {
+                            Some(x) => q.push(x),
+                            None => errors.push(n.span(), format!("`{n}` is not a state or an output: only those can be tracked")),
+                        }
+                    }
+                    let weights = self.weights(&t.weights, targets.len(), "tracked quantities", errors);
+                    let tracking = Some(Tracking { targets: q, weights });
+                    if kind == "track" {
+                        self.cost.track = tracking;
+                    } else {
+                        self.cost.terminal = tracking;
+                    }
+                }
+                "input" | "input_rate" => {
+                    if let Some(targets) = &t.targets {
+                        let span = targets.first().map_or(t.kind.span(), |n| n.span());
+                        errors.push(span, format!("`{kind}` applies to every input in order: drop the list"));
+                    }
+                    let w = self.weights(&t.weights, self.inputs.len(), "inputs", errors);
+                    if kind == "input" {
+                        self.cost.input = Some(w);
+                    } else {
+                        self.cost.input_rate = Some(w);
+                    }
+                }
+                other => errors.push(
+                    t.kind.span(),
+                    format!("unknown cost term `{other}`: use `track`, `terminal`, `input` or `input_rate`"),
+                ),
+            }
+        }
+    }
+
+    fn limit(&self, op: &Operand, errors: &mut Errors) -> Option<Limit> {
+        match op {
+            Operand::Number(n) => Some(Limit::Constant(n.value)),
+            Operand::Name { name, negated } => match self.resolve(name) {
+                Some(Symbol::Constant(v)) => Some(Limit::Constant(if *negated { -v } else { v })),
+                Some(Symbol::Runtime(index)) => Some(Limit::Runtime {
+                    index,
+                    negated: *negated,
+                }),
+                _ => {
+                    errors.push(name.span(), format!("`{name}` cannot be a bound: use a number, a parameter or a run-time parameter"));
+                    None
+                }
+            },
+            Operand::Call(f, _) => {
+                errors.push(
+                    f.span(),
+                    "a bound must be a number, a parameter or a run-time parameter",
+                );
+                None
+            }
+        }
+    }
+
+    fn bounded(&self, op: &Operand, errors: &mut Errors) -> Vec<Quantity> {
+        match op {
+            Operand::Name {
+                name,
+                negated: false,
+            } => {
+                match self.resolve(name) {
+                    Some(Symbol::Input(k)) => vec![Quantity::Input(k)],
+                    Some(Symbol::State(k)) => vec![Quantity::State(k)],
+                    Some(Symbol::Output(k)) => vec![Quantity::Output(k)],
+                    _ => {
+                        errors.push(name.span(), format!("`{name}` cannot be bounded: bounds apply to inputs, states and outputs"));
+                        Vec::new()
+                    }
+                }
+            }
+            Operand::Call(f, names) if f == "rate" => names
+                .iter()
+                .filter_map(|n| match self.resolve(n) {
+                    Some(Symbol::Input(k)) => Some(Quantity::InputRate(k)),
+                    _ => {
+                        errors.push(n.span(), format!("`rate({n})`: rates apply to inputs"));
+                        None
+                    }
+                })
+                .collect(),
+            Operand::Call(f, _) => {
+                errors.push(f.span(), format!("unknown `{f}(...)` in a constraint: use `rate(inputs)` for input increments"));
+                Vec::new()
+            }
+            Operand::Name {
+                name,
+                negated: true,
+            } => {
+                errors.push(name.span(), "write the bounded quantity without a minus");
+                Vec::new()
+            }
+            Operand::Number(n) => {
+                errors.push(
+                    n.span,
+                    "expected the bounded quantities here, e.g. `-1.0 <= u <= 1.0`",
+                );
+                Vec::new()
+            }
+        }
+    }
+
+    fn add_constraint(&mut self, c: parse::Constraint, errors: &mut Errors) {
+        let single = |group: &[Operand], errors: &mut Errors| -> Option<Operand> {
+            if group.len() != 1 {
+                errors.push(c.span, "a bound is one number or parameter; list the bounded quantities between the `<=`");
+            }
+            group.first().cloned()
+        };
+        // Which group holds the quantities: the one that is not a lone number or parameter.
+        let is_limit = |group: &[Operand]| {
+            group.len() == 1
+                && match &group[0] {
+                    Operand::Number(_) => true,
+                    Operand::Name { name, .. } => matches!(
+                        self.resolve(name),
+                        Some(Symbol::Constant(_) | Symbol::Runtime(_))
+                    ),
+                    Operand::Call(..) => false,
+                }
+        };
+        let (lower, quantities, upper) = match c.chain.as_slice() {
+            [lo, q, hi] => (single(lo, errors), q.clone(), single(hi, errors)),
+            [a, b] if is_limit(a) => (single(a, errors), b.clone(), None),
+            [a, b] => (None, a.clone(), single(b, errors)),
+            _ => {
+                errors.push(c.span, "write a bound as `lo <= quantities <= hi`, `quantities <= hi` or `lo <= quantities`");
+                return;
+            }
+        };
+        let lower = lower.and_then(|l| self.limit(&l, errors));
+        let upper = upper.and_then(|u| self.limit(&u, errors));
+        if let (Some(Limit::Constant(lo)), Some(Limit::Constant(hi))) = (lower, upper)
+            && lo > hi
+        {
+            errors.push(
+                c.span,
+                format!("lower bound {lo} is above upper bound {hi}"),
+            );
+        }
+        let soft = match &c.soft {
+            Some((_, w)) if w.value > 0.0 && w.value.is_finite() => Some(w.value),
+            Some((_, w)) => {
+                errors.push(w.span, "a soft bound's weight must be positive");
+                None
+            }
+            None => None,
+        };
+        for op in &quantities {
+            for quantity in self.bounded(op, errors) {
+                let hard_state =
+                    matches!(quantity, Quantity::State(_) | Quantity::Output(_)) && soft.is_none();
+                if hard_state {
+                    errors.push(c.span, "bounds on states and outputs must be soft, so the QP stays feasible: add `soft(weight)`");
+                }
+                let soft_input = matches!(quantity, Quantity::Input(_) | Quantity::InputRate(_))
+                    && soft.is_some();
+                if soft_input {
+                    errors.push(c.span, "input bounds are hard: remove `soft(...)`");
+                }
+                self.bounds.push(Bound {
+                    quantity,
+                    lower,
+                    upper,
+                    soft,
+                });
+            }
+        }
+    }
+
+    fn set_mode(&mut self, mode: Ident, options: Vec<Setting>, errors: &mut Errors) {
+        let name = mode.to_string();
+        self.mode = match name.as_str() {
+            "qp" | "ltv" | "rti" => {
+                if let Some(o) = options.first() {
+                    errors.push(o.name.span(), format!("`{name}` takes no options"));
+                }
+                match name.as_str() {
+                    "qp" => Mode::Qp,
+                    "ltv" => Mode::Ltv,
+                    _ => Mode::Rti,
+                }
+            }
+            "sqp" => {
+                let (mut max_iter, mut tol) = (20, 1e-6);
+                for o in &options {
+                    let v = o.value.value;
+                    match o.name.to_string().as_str() {
+                        "max_iter" if v >= 1.0 && v.fract() == 0.0 => max_iter = v as usize,
+                        "tol" if v > 0.0 && v.is_finite() => tol = v,
+                        "max_iter" => {
+                            errors.push(o.value.span, "`max_iter` must be a positive integer")
+                        }
+                        "tol" => errors.push(o.value.span, "`tol` must be positive"),
+                        other => errors.push(
+                            o.name.span(),
+                            format!("unknown option `{other}`: `sqp` takes `max_iter` and `tol`"),
+                        ),
+                    }
+                }
+                Mode::Sqp { max_iter, tol }
+            }
+            other => {
+                errors.push(mode.span(), format!("unknown solver `{other}`: use `qp`, `ltv`, `rti` or `sqp(max_iter = .., tol = ..)`"));
+                Mode::Qp
+            }
+        };
+    }
+}
+
+fn section_keyword(s: &Section) -> &Ident {
+    match s {
+        Section::States(k, _)
+        | Section::Inputs(k, _)
+        | Section::Params(k, _)
+        | Section::Runtime(k, _)
+        | Section::Outputs(k, _)
+        | Section::Let(k, _)
+        | Section::Horizon(k, _)
+        | Section::Cost(k, _)
+        | Section::Constraints(k, _) => k,
+        Section::Dynamics { keyword, .. }
+        | Section::Discretize { keyword, .. }
+        | Section::Solver { keyword, .. } => keyword,
+    }
+}

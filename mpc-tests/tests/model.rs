@@ -1,0 +1,233 @@
+//! The model stage: a specification's equations, checked against a hand-written model on
+//! random points, and its mistakes, each reported with a message of our own.
+
+use mpc_codegen::model::{Bound, Discretization, Limit, Mode, Model, Quantity};
+use mpc_codegen::parse::Spec;
+use proptest::prelude::*;
+
+use crate::config;
+
+/// The ASR tracker as DESIGN.md sketches it.
+const TRACKER: &str = r#"
+    /// Tracker of the amphibious spherical robot.
+    pub controller AsrTracker {
+        states { x, y, theta, u, r }
+        inputs { f1, f2, f3, f4 }
+        params { m_u = 0.4212, m_r = 0.0021, d11 = 4.818, d22 = 0.1225,
+                 xu = 4.8276, nr = 3.2702e-4, b = 0.10 }
+        runtime { u_max }
+        let fu = f1 + f2 + f3 + f4;
+        let fr = b * (f3 + f4 - f1 - f2);
+        dynamics continuous {
+            x = u * cos(theta),
+            y = u * sin(theta),
+            theta = r,
+            u = (fu - (d11 + xu * abs(u)) * u) / m_u,
+            r = (fr - (d22 + nr * abs(r)) * r) / m_r,
+        }
+        discretize rk4(dt = 0.05, substeps = 5);
+        horizon { prediction = 20, control = 2 }
+        cost {
+            track [x, y, theta] weight diag(100, 100, 10);
+            input weight diag(0.01, 0.01, 0.01, 0.01);
+        }
+        constraints {
+            -3.0 <= f1, f2, f3, f4 <= 3.0;
+            -u_max <= u <= u_max soft(1e3);
+            -2 <= r <= 2 soft(1e3);
+        }
+        solver rti;
+    }
+"#;
+
+fn model(text: &str) -> syn::Result<Model> {
+    Model::new(syn::parse_str::<Spec>(text)?)
+}
+
+/// The hand-written ASR model (independent of the parser): `x' = f(x, u)`.
+fn asr_rhs(x: &[f64; 5], f: &[f64; 4]) -> [f64; 5] {
+    let (m_u, m_r, d11, d22, xu, nr, b) = (0.4212, 0.0021, 4.818, 0.1225, 4.8276, 3.2702e-4, 0.10);
+    let fu = f.iter().sum::<f64>();
+    let fr = b * (f[2] + f[3] - f[0] - f[1]);
+    [
+        x[3] * x[2].cos(),
+        x[3] * x[2].sin(),
+        x[4],
+        (fu - (d11 + xu * x[3].abs()) * x[3]) / m_u,
+        (fr - (d22 + nr * x[4].abs()) * x[4]) / m_r,
+    ]
+}
+
+fn asr_rk4(x: &[f64; 5], f: &[f64; 4], dt: f64, substeps: usize) -> [f64; 5] {
+    let h = dt / substeps as f64;
+    let mut x = *x;
+    let add = |a: &[f64; 5], k: &[f64; 5], c: f64| -> [f64; 5] {
+        std::array::from_fn(|i| a[i] + c * k[i])
+    };
+    for _ in 0..substeps {
+        let k1 = asr_rhs(&x, f);
+        let k2 = asr_rhs(&add(&x, &k1, h / 2.0), f);
+        let k3 = asr_rhs(&add(&x, &k2, h / 2.0), f);
+        let k4 = asr_rhs(&add(&x, &k3, h), f);
+        x = std::array::from_fn(|i| x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
+    }
+    x
+}
+
+#[test]
+fn tracker_model_is_resolved() {
+    let m = model(TRACKER).expect("valid");
+    assert_eq!((m.states.len(), m.inputs.len()), (5, 4));
+    assert_eq!((m.prediction, m.control), (20, 2));
+    assert_eq!(
+        m.discretization,
+        Discretization::Rk4 {
+            dt: 0.05,
+            substeps: 5
+        }
+    );
+    assert_eq!(m.mode, Mode::Rti);
+    let track = m.cost.track.as_ref().unwrap();
+    assert_eq!(
+        track.targets,
+        vec![Quantity::State(0), Quantity::State(1), Quantity::State(2)]
+    );
+    assert_eq!(track.weights, vec![100.0, 100.0, 10.0]);
+    assert_eq!(m.cost.input.as_ref().unwrap().len(), 4);
+    assert_eq!(m.bounds.len(), 6);
+    assert_eq!(
+        m.bounds[0],
+        Bound {
+            quantity: Quantity::Input(0),
+            lower: Some(Limit::Constant(-3.0)),
+            upper: Some(Limit::Constant(3.0)),
+            soft: None
+        }
+    );
+    assert_eq!(
+        m.bounds[4],
+        Bound {
+            quantity: Quantity::State(3),
+            lower: Some(Limit::Runtime {
+                index: 0,
+                negated: true
+            }),
+            upper: Some(Limit::Runtime {
+                index: 0,
+                negated: false
+            }),
+            soft: Some(1e3)
+        }
+    );
+}
+
+proptest! {
+    #![proptest_config(config::cases(300))]
+
+    /// The parsed equations equal the hand-written model on random points: the continuous
+    /// right-hand side, and the RK4 map with five sub-steps.
+    #[test]
+    fn tracker_equations_match_the_hand_written_model(
+        x in prop::array::uniform5(-1.5..1.5f64),
+        f in prop::array::uniform4(-3.0..3.0f64),
+    ) {
+        let lowered = model(TRACKER).unwrap().lower();
+        let point: Vec<f64> = x.iter().chain(&f).copied().chain([0.8]).collect();
+        let rhs = lowered.graph.eval(&point, &lowered.rhs);
+        let next = lowered.graph.eval(&point, &lowered.next);
+        let (rhs_ref, next_ref) = (asr_rhs(&x, &f), asr_rk4(&x, &f, 0.05, 5));
+        for i in 0..5 {
+            prop_assert!((rhs[i] - rhs_ref[i]).abs() <= 1e-12 * rhs_ref[i].abs().max(1.0), "x'[{i}]");
+            prop_assert!((next[i] - next_ref[i]).abs() <= 1e-12 * next_ref[i].abs().max(1.0), "x+[{i}]");
+        }
+    }
+}
+
+/// Each mistake is reported with our message; several mistakes come together.
+#[test]
+fn mistakes_are_reported_with_our_messages() {
+    let cases: [(&str, &str, &str); 16] = [
+        ("unknown symbol", "theta = r,", "theta = rr,"),
+        ("state without an equation", "theta = r,", ""),
+        (
+            "duplicate name",
+            "runtime { u_max }",
+            "runtime { u_max, theta }",
+        ),
+        (
+            "weight of the wrong length",
+            "diag(100, 100, 10)",
+            "diag(100, 100)",
+        ),
+        (
+            "zero prediction horizon",
+            "prediction = 20",
+            "prediction = 0",
+        ),
+        (
+            "control longer than prediction",
+            "control = 2",
+            "control = 25",
+        ),
+        ("lower above upper", "-3.0 <= f1", "4.0 <= f1"),
+        (
+            "non-numeric weight",
+            "diag(100, 100, 10)",
+            "diag(100, heavy, 10)",
+        ),
+        ("unsupported function", "u * cos(theta)", "u * cosh(theta)"),
+        ("unsupported expression", "theta = r,", "theta = r % 2,"),
+        (
+            "missing section",
+            "horizon { prediction = 20, control = 2 }",
+            "",
+        ),
+        ("non-positive step", "dt = 0.05", "dt = 0"),
+        ("wrong arity", "abs(u)", "abs(u, r)"),
+        (
+            "hard state bound",
+            "-2 <= r <= 2 soft(1e3);",
+            "-2 <= r <= 2;",
+        ),
+        ("section twice", "solver rti;", "solver rti; solver qp;"),
+        ("unknown solver", "solver rti;", "solver fast;"),
+    ];
+    let messages = [
+        "unknown name `rr`",
+        "state `theta` has no equation",
+        "`theta` is declared twice",
+        "2 weights for 3 tracked quantities",
+        "`prediction` must be a positive integer",
+        "control horizon (25) is longer than the prediction horizon (20)",
+        "lower bound 4 is above upper bound 3",
+        "expected a number",
+        "unsupported function `cosh`",
+        "unsupported expression",
+        "missing section `horizon`",
+        "the step `dt` must be positive",
+        "`abs` takes 1 argument, not 2",
+        "bounds on states and outputs must be soft",
+        "`solver` appears twice",
+        "unknown solver `fast`",
+    ];
+    for ((what, from, to), message) in cases.iter().zip(messages) {
+        assert!(
+            TRACKER.contains(from),
+            "{what}: the base spec lacks `{from}`"
+        );
+        let text = TRACKER.replacen(from, to, 1);
+        let err = model(&text).expect_err(what);
+        let all: Vec<String> = err.into_iter().map(|e| e.to_string()).collect();
+        assert!(
+            all.iter().any(|m| m.contains(message)),
+            "{what}: got {all:?}, expected `{message}`"
+        );
+    }
+    let text = TRACKER.replacen("theta = r,", "theta = rr,", 1).replacen(
+        "diag(100, 100, 10)",
+        "diag(1)",
+        1,
+    );
+    let count = model(&text).expect_err("two mistakes").into_iter().count();
+    assert_eq!(count, 2, "both mistakes reported together");
+}
