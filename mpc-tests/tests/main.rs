@@ -1,6 +1,7 @@
 //! The workspace's integration tests, one binary (links dominate CI time).
 
 mod config;
+mod emit;
 mod model;
 mod parse;
 mod qp;

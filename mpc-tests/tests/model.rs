@@ -45,7 +45,7 @@ fn model(text: &str) -> syn::Result<Model> {
 }
 
 /// The hand-written ASR model (independent of the parser): `x' = f(x, u)`.
-fn asr_rhs(x: &[f64; 5], f: &[f64; 4]) -> [f64; 5] {
+pub(crate) fn asr_rhs(x: &[f64; 5], f: &[f64; 4]) -> [f64; 5] {
     let (m_u, m_r, d11, d22, xu, nr, b) = (0.4212, 0.0021, 4.818, 0.1225, 4.8276, 3.2702e-4, 0.10);
     let fu = f.iter().sum::<f64>();
     let fr = b * (f[2] + f[3] - f[0] - f[1]);
@@ -58,7 +58,7 @@ fn asr_rhs(x: &[f64; 5], f: &[f64; 4]) -> [f64; 5] {
     ]
 }
 
-fn asr_rk4(x: &[f64; 5], f: &[f64; 4], dt: f64, substeps: usize) -> [f64; 5] {
+pub(crate) fn asr_rk4(x: &[f64; 5], f: &[f64; 4], dt: f64, substeps: usize) -> [f64; 5] {
     let h = dt / substeps as f64;
     let mut x = *x;
     let add = |a: &[f64; 5], k: &[f64; 5], c: f64| -> [f64; 5] {

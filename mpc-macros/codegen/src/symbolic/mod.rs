@@ -124,6 +124,16 @@ impl Graph {
         self.inputs
     }
 
+    /// The node at position `index` (ids are positions, in topological order).
+    pub fn id(&self, index: usize) -> Id {
+        assert!(
+            index < self.nodes.len(),
+            "node {index} of {}",
+            self.nodes.len()
+        );
+        Id(index as u32)
+    }
+
     /// What node `id` computes.
     pub fn node(&self, id: Id) -> Node {
         self.nodes[id.index()]

@@ -1,0 +1,13 @@
+//! `mpc!`: declares a model predictive controller. The work is done by `mpc-codegen`
+//! (parse, model, symbolic, emit); this crate only hands it the tokens and turns its errors
+//! into compile errors at the offending tokens.
+
+use proc_macro::TokenStream;
+
+/// Declares a controller; see `mpc-codegen`'s `parse` module for the language.
+#[proc_macro]
+pub fn mpc(input: TokenStream) -> TokenStream {
+    mpc_codegen::expand(input.into())
+        .unwrap_or_else(syn::Error::into_compile_error)
+        .into()
+}
