@@ -6,3 +6,4 @@ mod model;
 mod parse;
 mod qp;
 mod symbolic;
+mod ui;

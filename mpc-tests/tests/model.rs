@@ -200,7 +200,7 @@ fn mistakes_are_reported_with_our_messages() {
         "`prediction` must be a positive integer",
         "control horizon (25) is longer than the prediction horizon (20)",
         "lower bound 4 is above upper bound 3",
-        "expected a number",
+        "weights must be numbers",
         "unsupported function `cosh`",
         "unsupported expression",
         "missing section `horizon`",

@@ -517,13 +517,17 @@ impl Model {
                     return;
                 };
                 let mut dt = None;
+                let mut dt_written = false;
                 let mut substeps = 1;
                 for o in options {
                     match o.name.to_string().as_str() {
                         "dt" if o.value.value > 0.0 && o.value.value.is_finite() => {
                             dt = Some(o.value.value)
                         }
-                        "dt" => errors.push(o.value.span, "the step `dt` must be positive"),
+                        "dt" => {
+                            dt_written = true;
+                            errors.push(o.value.span, "the step `dt` must be positive");
+                        }
                         "substeps" if o.value.value >= 1.0 && o.value.value.fract() == 0.0 => {
                             substeps = o.value.value as usize
                         }
@@ -539,7 +543,9 @@ impl Model {
                     }
                 }
                 let Some(dt) = dt else {
-                    errors.push(method.span(), "missing the step: add `dt = ...`");
+                    if !dt_written {
+                        errors.push(method.span(), "missing the step: add `dt = ...`");
+                    }
                     return;
                 };
                 self.discretization = match method.to_string().as_str() {
@@ -564,16 +570,20 @@ impl Model {
     fn set_horizon(&mut self, options: Vec<Setting>, errors: &mut Errors) {
         let mut prediction = None;
         let mut control = None;
+        let mut invalid = false;
         for o in &options {
             let v = o.value.value;
             let valid = v >= 1.0 && v.fract() == 0.0 && v <= 10_000.0;
             match o.name.to_string().as_str() {
                 "prediction" if valid => prediction = Some((v as usize, o.value.span)),
                 "control" if valid => control = Some((v as usize, o.value.span)),
-                "prediction" | "control" => errors.push(
-                    o.value.span,
-                    format!("`{}` must be a positive integer", o.name),
-                ),
+                "prediction" | "control" => {
+                    invalid = true;
+                    errors.push(
+                        o.value.span,
+                        format!("`{}` must be a positive integer", o.name),
+                    );
+                }
                 other => errors.push(
                     o.name.span(),
                     format!("unknown option `{other}`: `horizon` takes `prediction` and `control`"),
@@ -581,8 +591,10 @@ impl Model {
             }
         }
         let Some((np, _)) = prediction else {
-            let span = options.first().map_or(self.name.span(), |o| o.name.span());
-            errors.push(span, "missing `prediction = ...` in `horizon`");
+            if !invalid {
+                let span = options.first().map_or(self.name.span(), |o| o.name.span());
+                errors.push(span, "missing `prediction = ...` in `horizon`");
+            }
             return;
         };
         let (nc, nc_span) = control.unwrap_or((np, self.name.span()));
@@ -605,19 +617,27 @@ impl Model {
         }
     }
 
-    fn weights(&self, w: &Weights, expected: usize, what: &str, errors: &mut Errors) -> Vec<f64> {
+    fn weights(
+        &self,
+        w: &Weights,
+        expected: usize,
+        what: (&str, &str),
+        errors: &mut Errors,
+    ) -> Vec<f64> {
         let (values, span) = match w {
             Weights::Uniform(n) => (vec![n.value; expected], n.span),
             Weights::Diagonal(v, span) => (v.iter().map(|n| n.value).collect(), *span),
         };
         if values.len() != expected {
-            errors.push(
-                span,
-                format!(
-                    "{} weights for {expected} {what}: give one weight each",
-                    values.len()
-                ),
+            let count = |n: usize, (one, many): (&str, &str)| {
+                format!("{n} {}", if n == 1 { one } else { many })
+            };
+            let message = format!(
+                "{} for {}: give one weight each",
+                count(values.len(), ("weight", "weights")),
+                count(expected, what)
             );
+            errors.push(span, message);
         }
         for (k, v) in values.iter().enumerate() {
             if !(*v >= 0.0 && v.is_finite()) {
@@ -647,7 +667,7 @@ impl Model {
                             None => errors.push(n.span(), format!("`{n}` is not a state or an output: only those can be tracked")),
                         }
                     }
-                    let weights = self.weights(&t.weights, targets.len(), "tracked quantities", errors);
+                    let weights = self.weights(&t.weights, targets.len(), ("tracked quantity", "tracked quantities"), errors);
                     let tracking = Some(Tracking { targets: q, weights });
                     if kind == "track" {
                         self.cost.track = tracking;
@@ -660,7 +680,7 @@ impl Model {
                         let span = targets.first().map_or(t.kind.span(), |n| n.span());
                         errors.push(span, format!("`{kind}` applies to every input in order: drop the list"));
                     }
-                    let w = self.weights(&t.weights, self.inputs.len(), "inputs", errors);
+                    let w = self.weights(&t.weights, self.inputs.len(), ("input", "inputs"), errors);
                     if kind == "input" {
                         self.cost.input = Some(w);
                     } else {

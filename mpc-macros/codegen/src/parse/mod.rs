@@ -418,20 +418,25 @@ fn parse_cost_term(input: ParseStream) -> syn::Result<CostTerm> {
             "expected `weight` and the weights",
         ));
     }
-    let weights = if input.peek(Ident) {
-        let diag: Ident = input.parse()?;
-        if diag != "diag" {
-            return Err(syn::Error::new(
-                diag.span(),
-                "expected `diag(w1, w2, ...)` or a number",
-            ));
-        }
-        let content;
-        parenthesized!(content in input);
-        Weights::Diagonal(terminated(&content, parse_number)?, diag.span())
-    } else {
-        Weights::Uniform(parse_number(input)?)
-    };
+    let weights =
+        if input.peek(Ident) {
+            let diag: Ident = input.parse()?;
+            if diag != "diag" {
+                return Err(syn::Error::new(
+                    diag.span(),
+                    "expected `diag(w1, w2, ...)` or a number",
+                ));
+            }
+            let content;
+            parenthesized!(content in input);
+            let weights = terminated(&content, parse_number)
+                .map_err(|e| syn::Error::new(e.span(), "weights must be numbers"))?;
+            Weights::Diagonal(weights, diag.span())
+        } else {
+            Weights::Uniform(parse_number(input).map_err(|e| {
+                syn::Error::new(e.span(), "expected `diag(w1, w2, ...)` or a number")
+            })?)
+        };
     input.parse::<Token![;]>()?;
     Ok(CostTerm {
         kind,
