@@ -5,5 +5,6 @@ mod emit;
 mod model;
 mod parse;
 mod qp;
+mod specs;
 mod symbolic;
 mod ui;

@@ -5,40 +5,10 @@ use mpc_codegen::model::{Bound, Discretization, Limit, Mode, Model, Quantity};
 use mpc_codegen::parse::Spec;
 use proptest::prelude::*;
 
-use crate::config;
+use crate::{config, specs};
 
-/// The ASR tracker as DESIGN.md sketches it.
-const TRACKER: &str = r#"
-    /// Tracker of the amphibious spherical robot.
-    pub controller AsrTracker {
-        states { x, y, theta, u, r }
-        inputs { f1, f2, f3, f4 }
-        params { m_u = 0.4212, m_r = 0.0021, d11 = 4.818, d22 = 0.1225,
-                 xu = 4.8276, nr = 3.2702e-4, b = 0.10 }
-        runtime { u_max }
-        let fu = f1 + f2 + f3 + f4;
-        let fr = b * (f3 + f4 - f1 - f2);
-        dynamics continuous {
-            x = u * cos(theta),
-            y = u * sin(theta),
-            theta = r,
-            u = (fu - (d11 + xu * abs(u)) * u) / m_u,
-            r = (fr - (d22 + nr * abs(r)) * r) / m_r,
-        }
-        discretize rk4(dt = 0.05, substeps = 5);
-        horizon { prediction = 20, control = 2 }
-        cost {
-            track [x, y, theta] weight diag(100, 100, 10);
-            input weight diag(0.01, 0.01, 0.01, 0.01);
-        }
-        constraints {
-            -3.0 <= f1, f2, f3, f4 <= 3.0;
-            -u_max <= u <= u_max soft(1e3);
-            -2 <= r <= 2 soft(1e3);
-        }
-        solver rti;
-    }
-"#;
+/// The shared tracker specification, as text.
+const TRACKER: &str = specs::with_tracker!(stringify);
 
 fn model(text: &str) -> syn::Result<Model> {
     Model::new(syn::parse_str::<Spec>(text)?)
@@ -86,7 +56,13 @@ fn tracker_model_is_resolved() {
             substeps: 5
         }
     );
-    assert_eq!(m.mode, Mode::Rti);
+    assert_eq!(
+        m.mode,
+        Mode::Sqp {
+            max_iter: 10,
+            tol: 1e-6
+        }
+    );
     let track = m.cost.track.as_ref().unwrap();
     assert_eq!(
         track.targets,
@@ -94,7 +70,9 @@ fn tracker_model_is_resolved() {
     );
     assert_eq!(track.weights, vec![100.0, 100.0, 10.0]);
     assert_eq!(m.cost.input.as_ref().unwrap().len(), 4);
-    assert_eq!(m.bounds.len(), 6);
+    assert_eq!(m.cost.input_rate, Some(vec![0.1; 4]));
+    assert_eq!(m.bounds.len(), 8);
+    assert_eq!(m.bounds[7].quantity, Quantity::InputRate(1));
     assert_eq!(
         m.bounds[0],
         Bound {
@@ -151,8 +129,8 @@ fn mistakes_are_reported_with_our_messages() {
         ("state without an equation", "theta = r,", ""),
         (
             "duplicate name",
-            "runtime { u_max }",
-            "runtime { u_max, theta }",
+            "runtime { u_max,",
+            "runtime { u_max, theta,",
         ),
         (
             "weight of the wrong length",
@@ -169,7 +147,7 @@ fn mistakes_are_reported_with_our_messages() {
             "control = 2",
             "control = 25",
         ),
-        ("lower above upper", "-3.0 <= f1", "4.0 <= f1"),
+        ("lower above upper", "- 3.0 <= f1", "4.0 <= f1"),
         (
             "non-numeric weight",
             "diag(100, 100, 10)",
@@ -186,11 +164,11 @@ fn mistakes_are_reported_with_our_messages() {
         ("wrong arity", "abs(u)", "abs(u, r)"),
         (
             "hard state bound",
-            "-2 <= r <= 2 soft(1e3);",
-            "-2 <= r <= 2;",
+            "- 2 <= r <= 2 soft(1e3);",
+            "- 2 <= r <= 2;",
         ),
-        ("section twice", "solver rti;", "solver rti; solver qp;"),
-        ("unknown solver", "solver rti;", "solver fast;"),
+        ("section twice", "solver sqp", "solver qp; solver sqp"),
+        ("unknown solver", "solver sqp", "solver fast"),
     ];
     let messages = [
         "unknown name `rr`",
@@ -210,12 +188,11 @@ fn mistakes_are_reported_with_our_messages() {
         "`solver` appears twice",
         "unknown solver `fast`",
     ];
+    // One space between tokens, so the patterns above match however stringify! broke lines.
+    let base: String = TRACKER.split_whitespace().collect::<Vec<_>>().join(" ");
     for ((what, from, to), message) in cases.iter().zip(messages) {
-        assert!(
-            TRACKER.contains(from),
-            "{what}: the base spec lacks `{from}`"
-        );
-        let text = TRACKER.replacen(from, to, 1);
+        assert!(base.contains(from), "{what}: the base spec lacks `{from}`");
+        let text = base.replacen(from, to, 1);
         let err = model(&text).expect_err(what);
         let all: Vec<String> = err.into_iter().map(|e| e.to_string()).collect();
         assert!(
@@ -223,11 +200,9 @@ fn mistakes_are_reported_with_our_messages() {
             "{what}: got {all:?}, expected `{message}`"
         );
     }
-    let text = TRACKER.replacen("theta = r,", "theta = rr,", 1).replacen(
-        "diag(100, 100, 10)",
-        "diag(1)",
-        1,
-    );
+    let text =
+        base.replacen("theta = r,", "theta = rr,", 1)
+            .replacen("diag(100, 100, 10)", "diag(1)", 1);
     let count = model(&text).expect_err("two mistakes").into_iter().count();
     assert_eq!(count, 2, "both mistakes reported together");
 }

@@ -5,45 +5,14 @@ use mpc_codegen::parse::{BinOp, Expr, Operand, Section, Spec, Weights};
 use proc_macro2::TokenStream;
 use quote::quote;
 
+use crate::specs;
+
 fn parse(tokens: TokenStream) -> syn::Result<Spec> {
     syn::parse2(tokens)
 }
 
-/// DESIGN.md's tracker sketch, extended by run-time parameters and an output.
 fn tracker() -> TokenStream {
-    quote! {
-        /// Tracker of the amphibious spherical robot.
-        pub controller AsrTracker {
-            states { x, y, theta, u, r }
-            inputs { f1, f2, f3, f4 }
-            params { m_u = 0.4212, m_r = 0.0021, d11 = 4.818, d22 = 0.1225,
-                     xu = 4.8276, nr = 3.2702e-4, b = 0.10 }
-            runtime { u_max, obstacles[8] { x, y, radius } }
-            outputs { heading = theta }
-            let fu = f1 + f2 + f3 + f4;
-            let fr = b * (f3 + f4 - f1 - f2);
-            dynamics continuous {
-                x = u * cos(theta),
-                y = u * sin(theta),
-                theta = r,
-                u = (fu - (d11 + xu * abs(u)) * u) / m_u,
-                r = (fr - (d22 + nr * abs(r)) * r) / m_r,
-            }
-            discretize rk4(dt = 0.05, substeps = 5);
-            horizon { prediction = 20, control = 2 }
-            cost {
-                track [x, y, theta] weight diag(100, 100, 10);
-                input weight diag(0.01, 0.01, 0.01, 0.01);
-                input_rate weight 0.1;
-            }
-            constraints {
-                -3.0 <= f1, f2, f3, f4 <= 3.0;
-                -u_max <= u <= u_max soft(1e3);
-                -0.5 <= rate(f1, f2) <= 0.5;
-            }
-            solver sqp(max_iter = 10, tol = 1e-6);
-        }
-    }
+    specs::with_tracker!(quote)
 }
 
 #[test]
@@ -121,7 +90,7 @@ fn full_specification_parses() {
                 kinds.push("cost");
             }
             Section::Constraints(_, items) => {
-                assert_eq!(items.len(), 3);
+                assert_eq!(items.len(), 4);
                 let box_ = &items[0];
                 assert_eq!(box_.chain.len(), 3);
                 assert!(matches!(box_.chain[0][0], Operand::Number(n) if n.value == -3.0));
@@ -132,7 +101,7 @@ fn full_specification_parses() {
                 );
                 assert_eq!(soft.soft.as_ref().unwrap().1.value, 1e3);
                 assert!(
-                    matches!(&items[2].chain[1][0], Operand::Call(f, names) if f == "rate" && names.len() == 2)
+                    matches!(&items[3].chain[1][0], Operand::Call(f, names) if f == "rate" && names.len() == 2)
                 );
                 kinds.push("constraints");
             }

@@ -1,0 +1,46 @@
+//! The specifications the tests share, written once as tokens: `with_tracker!(m)` expands to
+//! `m! { <the ASR tracker> }`, so `with_tracker!(mpc_macros::mpc)` declares it,
+//! `with_tracker!(quote::quote)` gives its tokens and `with_tracker!(stringify)` its text
+//! (which the model tests mutate into mistakes; the doc is an attribute, not a `///` line,
+//! so that text survives having its whitespace normalised).
+
+/// DESIGN.md's tracker sketch, with a run-time array, an output, and a rate bound.
+macro_rules! with_tracker {
+    ($($m:tt)*) => {
+        $($m)*! {
+            #[doc = "Tracker of the amphibious spherical robot."]
+            pub controller AsrTracker {
+                states { x, y, theta, u, r }
+                inputs { f1, f2, f3, f4 }
+                params { m_u = 0.4212, m_r = 0.0021, d11 = 4.818, d22 = 0.1225,
+                         xu = 4.8276, nr = 3.2702e-4, b = 0.10 }
+                runtime { u_max, obstacles[8] { x, y, radius } }
+                outputs { heading = theta }
+                let fu = f1 + f2 + f3 + f4;
+                let fr = b * (f3 + f4 - f1 - f2);
+                dynamics continuous {
+                    x = u * cos(theta),
+                    y = u * sin(theta),
+                    theta = r,
+                    u = (fu - (d11 + xu * abs(u)) * u) / m_u,
+                    r = (fr - (d22 + nr * abs(r)) * r) / m_r,
+                }
+                discretize rk4(dt = 0.05, substeps = 5);
+                horizon { prediction = 20, control = 2 }
+                cost {
+                    track [x, y, theta] weight diag(100, 100, 10);
+                    input weight diag(0.01, 0.01, 0.01, 0.01);
+                    input_rate weight 0.1;
+                }
+                constraints {
+                    -3.0 <= f1, f2, f3, f4 <= 3.0;
+                    -u_max <= u <= u_max soft(1e3);
+                    -2 <= r <= 2 soft(1e3);
+                    -0.5 <= rate(f1, f2) <= 0.5;
+                }
+                solver sqp(max_iter = 10, tol = 1e-6);
+            }
+        }
+    };
+}
+pub(crate) use with_tracker;
