@@ -19,11 +19,19 @@ pub fn controller(model: &Model) -> TokenStream {
     let record = |suffix: &str, fields: &[syn::Ident], what: &str| {
         let ty = format_ident!("{}{}", name, suffix);
         let doc = format!("The {what} of [`{name}`], by name.");
+        // A record without fields still names its scalar type.
+        let marker = fields.is_empty().then(|| {
+            quote! {
+                #[doc(hidden)]
+                pub _scalar: ::core::marker::PhantomData<S>,
+            }
+        });
         quote! {
             #[doc = #doc]
             #[derive(Clone, Copy, Debug, Default, PartialEq)]
             #vis struct #ty<S = f64> {
                 #( #[allow(missing_docs)] pub #fields: S, )*
+                #marker
             }
         }
     };
