@@ -11,17 +11,8 @@ use nalgebra::{DMatrix, DVector};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 
-/// The paper's ASR parameters with DESIGN.md's reading (SI, dissipative damping, b = 0.10 m).
-mod asr {
-    pub const M_U: f64 = 0.4212;
-    pub const M_R: f64 = 0.0021;
-    pub const D11: f64 = 4.818;
-    pub const D22: f64 = 0.1225;
-    pub const XU: f64 = 4.8276;
-    pub const B: f64 = 0.10;
-    pub const T: f64 = 0.05;
-    pub const F_MAX: f64 = 3.0;
-}
+use crate::asr;
+use crate::qp_cases::uniform;
 
 /// `exp(M t)` by scaling and squaring of a Taylor series.
 fn expm(m: &DMatrix<f64>, t: f64) -> DMatrix<f64> {
@@ -78,10 +69,6 @@ fn predict(
         g.view_mut((k * n, 0), (n, nc * m)).copy_from(&gk);
     }
     (phi, g)
-}
-
-fn uniform(rng: &mut StdRng, lo: f64, hi: f64) -> f64 {
-    lo + (hi - lo) * rng.random::<f64>()
 }
 
 /// What varies between tracker steps: the nominal motion, the measured deviation from it,

@@ -16,7 +16,9 @@ fn model(text: &str) -> syn::Result<Model> {
 
 /// The hand-written ASR model (independent of the parser): `x' = f(x, u)`.
 pub(crate) fn asr_rhs(x: &[f64; 5], f: &[f64; 4]) -> [f64; 5] {
-    let (m_u, m_r, d11, d22, xu, nr, b) = (0.4212, 0.0021, 4.818, 0.1225, 4.8276, 3.2702e-4, 0.10);
+    use mpc_tests::asr::{
+        B as b, D11 as d11, D22 as d22, M_R as m_r, M_U as m_u, NR as nr, XU as xu,
+    };
     let fu = f.iter().sum::<f64>();
     let fr = b * (f[2] + f[3] - f[0] - f[1]);
     [

@@ -110,7 +110,9 @@ proptest! {
 
 /// The ASR's five-state model with the thrust allocation (DESIGN.md's reading).
 fn asr(g: &mut Graph, x: &[Id], u: &[Id]) -> Vec<Id> {
-    let (m_u, m_r, d11, d22, xu, nr, b) = (0.4212, 0.0021, 4.818, 0.1225, 4.8276, 3.2702e-4, 0.10);
+    use mpc_tests::asr::{
+        B as b, D11 as d11, D22 as d22, M_R as m_r, M_U as m_u, NR as nr, XU as xu,
+    };
     let (theta, su, r) = (x[2], x[3], x[4]);
     let f12 = g.add(u[0], u[1]);
     let f34 = g.add(u[2], u[3]);

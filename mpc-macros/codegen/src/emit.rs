@@ -95,7 +95,7 @@ fn straight_line(g: &Graph, outputs: &[Id], ns: usize, nu: usize) -> TokenStream
         if !needed[i] {
             continue;
         }
-        for child in children(g.node(node_id(g, i))) {
+        for child in children(g.node(g.id(i))) {
             needed[child.index()] = true;
         }
     }
@@ -106,7 +106,7 @@ fn straight_line(g: &Graph, outputs: &[Id], ns: usize, nu: usize) -> TokenStream
         if !need {
             continue;
         }
-        let id = node_id(g, i);
+        let id = g.id(i);
         let value = match g.node(id) {
             Node::Const(bits) => {
                 let lit = Literal::f64_unsuffixed(f64::from_bits(bits));
@@ -164,10 +164,6 @@ fn straight_line(g: &Graph, outputs: &[Id], ns: usize, nu: usize) -> TokenStream
     }
     let outs = outputs.iter().map(|id| t(*id));
     quote!({ #body [ #( #outs ),* ] })
-}
-
-fn node_id(g: &Graph, i: usize) -> Id {
-    g.id(i)
 }
 
 fn children(node: Node) -> Vec<Id> {

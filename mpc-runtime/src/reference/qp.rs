@@ -115,8 +115,7 @@ pub struct ReferenceQpSolution {
     pub polished: bool,
 }
 
-/// Solves the QP with Clarabel: `P` the upper triangle of `H`; an equality (`lo == hi`) as a
-/// zero-cone row; each finite side of an inequality as a non-negative-cone row.
+/// Solves the QP with Clarabel, in the form [`ClarabelForm`] builds.
 ///
 /// Clarabel's equilibration can report a false `InsufficientProgress` or infeasibility on
 /// small QPs, so a run that does not end `Solved` is retried without equilibration, then with
