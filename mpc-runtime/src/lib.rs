@@ -4,6 +4,8 @@
 //! runs on a microcontroller; everything numeric is generic over [`Real`] (`f64`, `f32`).
 //!
 //! - [`qp`]: the embedded dense QP solver (a Goldfarb–Idnani dual active-set method).
+//! - [`mpc`]: what generated controllers share: `solve`'s statuses and errors, the problem
+//!   conventions, and the run-time problem description the generic path consumes.
 //! - [`Scalar`]: the number types model equations run in (`f64`, `f32`, [`Dual`]).
 //! - `reference` (feature `reference`, needs `std`): the generic, runtime-sized witness path
 //!   through Clarabel that generated solvers are checked against.
@@ -14,6 +16,7 @@
 #[cfg(feature = "std")]
 extern crate std;
 
+pub mod mpc;
 pub mod qp;
 mod real;
 mod scalar;

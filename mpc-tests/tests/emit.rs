@@ -51,7 +51,10 @@ fn records_and_dimensions() {
         f1: 1.0,
         ..Default::default()
     };
-    let p = AsrTrackerParams { u_max: 1.0 };
+    let p = AsrTrackerParams {
+        u_max: 1.0,
+        ..Default::default()
+    };
     assert_eq!((s.theta, i.f1, i.f4, p.u_max), (0.5, 1.0, 0.0, 1.0));
 }
 

@@ -58,8 +58,10 @@ fn tracker_model_is_resolved() {
             substeps: 5
         }
     );
+    assert_eq!(m.mode, Mode::Rti);
+    let sqp = model(&TRACKER.replace("solver rti", "solver sqp(max_iter = 10, tol = 1e-6)"));
     assert_eq!(
-        m.mode,
+        sqp.unwrap().mode,
         Mode::Sqp {
             max_iter: 10,
             tol: 1e-6
@@ -79,8 +81,8 @@ fn tracker_model_is_resolved() {
         m.bounds[0],
         Bound {
             quantity: Quantity::Input(0),
-            lower: Some(Limit::Constant(-3.0)),
-            upper: Some(Limit::Constant(3.0)),
+            lower: Limit::Constant(-3.0),
+            upper: Limit::Constant(3.0),
             soft: None
         }
     );
@@ -88,14 +90,14 @@ fn tracker_model_is_resolved() {
         m.bounds[4],
         Bound {
             quantity: Quantity::State(3),
-            lower: Some(Limit::Runtime {
+            lower: Limit::Runtime {
                 index: 0,
                 negated: true
-            }),
-            upper: Some(Limit::Runtime {
+            },
+            upper: Limit::Runtime {
                 index: 0,
                 negated: false
-            }),
+            },
             soft: Some(1e3)
         }
     );

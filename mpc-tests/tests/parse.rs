@@ -20,7 +20,7 @@ fn full_specification_parses() {
     let spec = parse(tracker()).expect("parses");
     assert_eq!(spec.name, "AsrTracker");
     assert_eq!(spec.attrs.len(), 1, "the doc comment is kept");
-    assert_eq!(spec.sections.len(), 13);
+    assert_eq!(spec.sections.len(), 14);
     let mut kinds = Vec::new();
     for s in &spec.sections {
         match s {
@@ -106,9 +106,13 @@ fn full_specification_parses() {
                 kinds.push("constraints");
             }
             Section::Solver { mode, options, .. } => {
-                assert_eq!(mode, "sqp");
-                assert_eq!(options[1].value.value, 1e-6);
+                assert_eq!(mode, "rti");
+                assert!(options.is_empty());
                 kinds.push("solver");
+            }
+            Section::Unroll(_, choice) => {
+                assert_eq!(choice, "never");
+                kinds.push("unroll");
             }
         }
     }

@@ -38,7 +38,8 @@ macro_rules! with_tracker {
                     -2 <= r <= 2 soft(1e3);
                     -0.5 <= rate(f1, f2) <= 0.5;
                 }
-                solver sqp(max_iter = 10, tol = 1e-6);
+                solver rti;
+                unroll never;
             }
         }
     };

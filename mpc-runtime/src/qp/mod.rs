@@ -30,3 +30,13 @@ mod problem;
 pub use dual_active_set::DenseQpSolver;
 pub use factor::QpFactor;
 pub use problem::{ActiveSet, QpProblem, QpSettings, QpSolution, QpStatus, Side, Start};
+
+/// An estimate of the arithmetic operations of one solve of `n` variables and `m` rows
+/// taking `iterations` working-set changes: the factorisation (`n^3`, unless the factor was
+/// given), the unconstrained start (`2 n^2`), and per iteration a scan of the rows
+/// (`2 n m`) and the step and factor updates (about `8 n^2`). It makes operation counts
+/// comparable across problems; it is not a measurement.
+pub const fn operations(n: usize, m: usize, iterations: usize, factored: bool) -> usize {
+    let factor = if factored { 0 } else { n * n * n };
+    factor + 2 * n * n + iterations * (2 * n * m + 8 * n * n)
+}

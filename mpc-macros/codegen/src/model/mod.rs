@@ -11,6 +11,8 @@ use syn::{Attribute, Ident, Visibility};
 
 use crate::parse::{self, CostTerm, Equation, Expr, Operand, Section, Setting, Spec, Weights};
 
+pub use mpc_runtime::mpc::{Bound, Limit, Mode, Quantity};
+
 /// Functions expressions may call, with their number of arguments.
 pub const FUNCTIONS: [(&str, usize); 11] = [
     ("sqrt", 1),
@@ -64,46 +66,6 @@ pub enum Discretization {
     },
 }
 
-/// A quantity a cost term or a bound applies to.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Quantity {
-    /// A state.
-    State(usize),
-    /// A declared output.
-    Output(usize),
-    /// An input.
-    Input(usize),
-    /// The increment of an input (against the previous applied input, then between moves).
-    InputRate(usize),
-}
-
-/// A bound's value.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Limit {
-    /// A literal.
-    Constant(f64),
-    /// Scalar run-time parameter `index`, negated if written `-name`.
-    Runtime {
-        /// Which run-time parameter.
-        index: usize,
-        /// Written `-name`.
-        negated: bool,
-    },
-}
-
-/// A bound on one quantity.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Bound {
-    /// What is bounded.
-    pub quantity: Quantity,
-    /// Lower limit, if any.
-    pub lower: Option<Limit>,
-    /// Upper limit, if any.
-    pub upper: Option<Limit>,
-    /// The l1 weight of its slack, for a soft bound.
-    pub soft: Option<f64>,
-}
-
 /// A weighted least-squares term.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Tracking {
@@ -124,24 +86,6 @@ pub struct Cost {
     pub input: Option<Vec<f64>>,
     /// Weight per input on increments.
     pub input_rate: Option<Vec<f64>>,
-}
-
-/// The solver mode.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Mode {
-    /// One QP, for a linear model.
-    Qp,
-    /// One QP linearised along the shifted previous solution.
-    Ltv,
-    /// One real-time iteration per call.
-    Rti,
-    /// Sequential quadratic programming.
-    Sqp {
-        /// Iteration cap.
-        max_iter: usize,
-        /// Scaled KKT tolerance.
-        tol: f64,
-    },
 }
 
 /// A run-time parameter.
@@ -193,6 +137,10 @@ pub struct Model {
     pub bounds: Vec<Bound>,
     /// The solver mode.
     pub mode: Mode,
+    /// Where the mode was written.
+    pub mode_span: Span,
+    /// `unroll always` (`Some(true)`), `unroll never` (`Some(false)`), or by size (`None`).
+    pub unroll: Option<bool>,
     /// Compile-time parameters, for name resolution.
     params: Vec<(Ident, f64)>,
 }
@@ -233,6 +181,7 @@ impl Model {
         let mut cost: Option<(Ident, Vec<CostTerm>)> = None;
         let mut constraints = Vec::new();
         let mut solver: Option<(Ident, Ident, Vec<Setting>)> = None;
+        let mut unroll: Option<Ident> = None;
         let mut seen: Vec<Ident> = Vec::new();
         for section in spec.sections {
             let keyword = section_keyword(&section).clone();
@@ -272,6 +221,7 @@ impl Model {
                     mode,
                     options,
                 } => solver = Some((keyword, mode, options)),
+                Section::Unroll(_, choice) => unroll = Some(choice),
             }
         }
         let name_span = spec.name.span();
@@ -335,6 +285,8 @@ impl Model {
             cost: Cost::default(),
             bounds: Vec::new(),
             mode: Mode::Qp,
+            mode_span: name_span,
+            unroll: None,
             params: params
                 .iter()
                 .map(|p| (p.name.clone(), p.value.value))
@@ -371,6 +323,9 @@ impl Model {
         }
         for eq in outputs {
             model.check_expr(&eq.expr, &mut errors);
+            if let Some(input) = model.input_in(&eq.expr) {
+                errors.push(input.span(), format!("output `{}` uses the input `{input}`: outputs are functions of the states and run-time parameters", eq.name));
+            }
             model.outputs.push((eq.name, eq.expr));
         }
         if let Some((keyword, kind, equations)) = dynamics {
@@ -387,6 +342,16 @@ impl Model {
         }
         if let Some((_, mode, options)) = solver {
             model.set_mode(mode, options, &mut errors);
+        }
+        if let Some(choice) = unroll {
+            match choice.to_string().as_str() {
+                "always" => model.unroll = Some(true),
+                "never" => model.unroll = Some(false),
+                other => errors.push(
+                    choice.span(),
+                    format!("unknown `unroll {other}`: use `unroll always;` or `unroll never;`"),
+                ),
+            }
         }
         errors.finish(model)
     }
@@ -424,6 +389,21 @@ impl Model {
             .iter()
             .position(|(n, _)| n == name)
             .map(Symbol::Output)
+    }
+
+    /// The first input `e` uses, directly or through a `let`.
+    fn input_in<'a>(&'a self, e: &'a Expr) -> Option<&'a Ident> {
+        match e {
+            Expr::Number(..) => None,
+            Expr::Name(n) => match self.resolve(n) {
+                Some(Symbol::Input(_)) => Some(n),
+                Some(Symbol::Let(k)) => self.input_in(&self.lets[k].1).map(|_| n),
+                _ => None,
+            },
+            Expr::Neg(a, _) | Expr::Pow(a, _, _) => self.input_in(a),
+            Expr::Binary(_, a, b, _) => self.input_in(a).or_else(|| self.input_in(b)),
+            Expr::Call(_, args) => args.iter().find_map(|a| self.input_in(a)),
+        }
     }
 
     fn is_array(&self, name: &Ident) -> bool {
@@ -826,8 +806,8 @@ impl Model {
                 }
                 self.bounds.push(Bound {
                     quantity,
-                    lower,
-                    upper,
+                    lower: lower.unwrap_or(Limit::None),
+                    upper: upper.unwrap_or(Limit::None),
                     soft,
                 });
             }
@@ -836,6 +816,7 @@ impl Model {
 
     fn set_mode(&mut self, mode: Ident, options: Vec<Setting>, errors: &mut Errors) {
         let name = mode.to_string();
+        self.mode_span = mode.span();
         self.mode = match name.as_str() {
             "qp" | "ltv" | "rti" => {
                 if let Some(o) = options.first() {
@@ -884,9 +865,20 @@ fn section_keyword(s: &Section) -> &Ident {
         | Section::Let(k, _)
         | Section::Horizon(k, _)
         | Section::Cost(k, _)
-        | Section::Constraints(k, _) => k,
+        | Section::Constraints(k, _)
+        | Section::Unroll(k, _) => k,
         Section::Dynamics { keyword, .. }
         | Section::Discretize { keyword, .. }
         | Section::Solver { keyword, .. } => keyword,
+    }
+}
+
+/// The name of a quantity as the user wrote it (`rate(f)` for an increment).
+pub fn quantity_name(model: &Model, q: &Quantity) -> String {
+    match *q {
+        Quantity::State(k) => model.states[k].to_string(),
+        Quantity::Output(k) => model.outputs[k].0.to_string(),
+        Quantity::Input(k) => model.inputs[k].to_string(),
+        Quantity::InputRate(k) => format!("rate({})", model.inputs[k]),
     }
 }

@@ -18,6 +18,7 @@
 //!             | "cost" "{" { term } "}"
 //!             | "constraints" "{" { constraint } "}"
 //!             | "solver" Ident [ "(" option { "," option } ")" ] ";"
+//!             | "unroll" ( "always" | "never" ) ";"   (default: by the instance's size)
 //! runtime     = Ident [ "[" int "]" "{" names "}" ]       (a value, or an array of records)
 //! option      = Ident "=" number
 //! term        = Ident [ "[" names "]" ] "weight" weights ";"   (track, terminal, input, ...)
@@ -181,6 +182,8 @@ pub enum Section {
     Cost(Ident, Vec<CostTerm>),
     /// `constraints { ... }`
     Constraints(Ident, Vec<Constraint>),
+    /// `unroll always;` or `unroll never;`: forces the condensing code's form.
+    Unroll(Ident, Ident),
     /// `solver mode(options);`
     Solver {
         /// `solver`.
@@ -193,7 +196,7 @@ pub enum Section {
 }
 
 const SECTIONS: &str = "`states`, `inputs`, `params`, `runtime`, `outputs`, `let`, `dynamics`, \
-                        `discretize`, `horizon`, `cost`, `constraints` or `solver`";
+                        `discretize`, `horizon`, `cost`, `constraints`, `solver` or `unroll`";
 
 impl Parse for Spec {
     fn parse(input: ParseStream) -> syn::Result<Self> {
@@ -307,6 +310,11 @@ fn parse_section(input: ParseStream) -> syn::Result<Section> {
                 items.push(parse_constraint(&content)?);
             }
             Section::Constraints(keyword, items)
+        }
+        "unroll" => {
+            let choice: Ident = input.parse()?;
+            input.parse::<Token![;]>()?;
+            Section::Unroll(keyword, choice)
         }
         "solver" => {
             let mode: Ident = input.parse()?;

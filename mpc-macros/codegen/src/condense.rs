@@ -1,0 +1,429 @@
+//! Condensing, done symbolically: the stacked prediction, the QP Hessian and gradient in the
+//! control moves, and the soft-bound rows, as nodes of an expression graph.
+//!
+//! Along the nominal trajectory `xbar` (simulated from the current state with the nominal
+//! moves `ubar`), the predicted state is `x_k = xbar_k + S_k (U - ubar)` with the
+//! sensitivities `S_0 = 0`, `S_{k+1} = A_k S_k + B_k E_{m(k)}` (`E_j` picks move `j`,
+//! `m(k) = min(k, Nc - 1)`), and an observed quantity is `y_k = ybar_k + C_k S_k (U - ubar)`.
+//! One function, [`Condenser::stage`], builds stage `k`'s share of the problem in a graph; it
+//! serves three uses:
+//!
+//! - a linear model with constant weights (mode `qp`): the Jacobians are constant nodes, so
+//!   the whole Hessian and the row coefficients fold to constants inside the macro;
+//! - unrolled code: the stages chained in one graph, whose structural zeros (a sensitivity
+//!   column not yet reached by its move, a zero Jacobian entry) vanish as it is built;
+//! - looped code: one stage whose running sums and sensitivities are placeholders, emitted
+//!   as the body of a loop over the stages, so long horizons stay cheap to compile.
+//!
+//! The QP's decision vector is `z = [u_0, .., u_{Nc-1}, slacks]`; its objective is the cost
+//! of [`mpc_runtime::mpc`] (so `H` carries the factor 2 of the squares).
+
+use mpc_runtime::mpc::{Limit, Quantity};
+
+use crate::model::{Lowered, Model};
+use crate::symbolic::{Graph, Id};
+
+/// One side of a soft bound: a slack per stage, and a row per slack.
+#[derive(Clone, Copy, Debug)]
+pub struct SoftSide {
+    /// Index into the observed quantities.
+    pub observed: usize,
+    /// The upper side (else the lower).
+    pub upper: bool,
+    /// The limit.
+    pub limit: Limit,
+    /// The slack's l1 weight.
+    pub weight: f64,
+}
+
+/// A weighted tracking term.
+#[derive(Clone, Copy, Debug)]
+pub struct Term {
+    /// Index into the observed quantities.
+    pub observed: usize,
+    /// Column of the reference window.
+    pub column: usize,
+    /// Weight.
+    pub weight: f64,
+}
+
+/// Dimensions and index maps of the condensed QP.
+#[derive(Clone, Debug)]
+pub struct Layout {
+    /// States.
+    pub ns: usize,
+    /// Inputs.
+    pub nu: usize,
+    /// Moves.
+    pub nc: usize,
+    /// Prediction horizon.
+    pub np: usize,
+    /// Move variables, `nu * nc`.
+    pub nuc: usize,
+    /// The states and outputs the cost and the soft bounds look at, in first-use order.
+    pub observed: Vec<Quantity>,
+    /// The reference window's columns (tracked and terminal quantities).
+    pub reference: Vec<Quantity>,
+    /// Stage tracking terms.
+    pub track: Vec<Term>,
+    /// Terminal terms.
+    pub terminal: Vec<Term>,
+    /// Input weights.
+    pub input_weight: Vec<f64>,
+    /// Increment weights.
+    pub rate_weight: Vec<f64>,
+    /// The soft sides, in slack order.
+    pub soft: Vec<SoftSide>,
+    /// Increment bounds: input, lower, upper.
+    pub rate: Vec<(usize, Limit, Limit)>,
+    /// Input bounds: input, lower, upper.
+    pub input_bounds: Vec<(usize, Limit, Limit)>,
+}
+
+impl Layout {
+    /// The layout of a validated model.
+    pub fn new(model: &Model) -> Layout {
+        let mut observed: Vec<Quantity> = Vec::new();
+        let mut observe = |q: Quantity| match observed.iter().position(|o| *o == q) {
+            Some(k) => k,
+            None => {
+                observed.push(q);
+                observed.len() - 1
+            }
+        };
+        let mut reference: Vec<Quantity> = Vec::new();
+        let mut terms = |tracking: &Option<crate::model::Tracking>,
+                         observe: &mut dyn FnMut(Quantity) -> usize| {
+            let mut out = Vec::new();
+            if let Some(t) = tracking {
+                for (q, w) in t.targets.iter().zip(&t.weights) {
+                    let column = match reference.iter().position(|r| r == q) {
+                        Some(c) => c,
+                        None => {
+                            reference.push(*q);
+                            reference.len() - 1
+                        }
+                    };
+                    out.push(Term {
+                        observed: observe(*q),
+                        column,
+                        weight: *w,
+                    });
+                }
+            }
+            out
+        };
+        let track = terms(&model.cost.track, &mut observe);
+        let terminal = terms(&model.cost.terminal, &mut observe);
+        let mut soft = Vec::new();
+        let mut rate = Vec::new();
+        let mut input_bounds = Vec::new();
+        for b in &model.bounds {
+            match b.quantity {
+                Quantity::State(_) | Quantity::Output(_) => {
+                    let o = observe(b.quantity);
+                    let weight = b.soft.unwrap_or(0.0);
+                    for (upper, limit) in [(false, b.lower), (true, b.upper)] {
+                        if limit != Limit::None {
+                            soft.push(SoftSide {
+                                observed: o,
+                                upper,
+                                limit,
+                                weight,
+                            });
+                        }
+                    }
+                }
+                Quantity::Input(i) => input_bounds.push((i, b.lower, b.upper)),
+                Quantity::InputRate(i) => rate.push((i, b.lower, b.upper)),
+            }
+        }
+        let nu = model.inputs.len();
+        Layout {
+            ns: model.states.len(),
+            nu,
+            nc: model.control,
+            np: model.prediction,
+            nuc: nu * model.control,
+            observed,
+            reference,
+            track,
+            terminal,
+            input_weight: model.cost.input.clone().unwrap_or_else(|| vec![0.0; nu]),
+            rate_weight: model
+                .cost
+                .input_rate
+                .clone()
+                .unwrap_or_else(|| vec![0.0; nu]),
+            soft,
+            rate,
+            input_bounds,
+        }
+    }
+
+    /// Slack variables (and soft rows): one per soft side and stage.
+    pub fn slacks(&self) -> usize {
+        self.soft.len() * self.np
+    }
+
+    /// Increment rows between consecutive moves.
+    pub fn rate_rows(&self) -> usize {
+        self.rate.len() * (self.nc - 1)
+    }
+
+    /// QP variables.
+    pub fn n(&self) -> usize {
+        self.nuc + self.slacks()
+    }
+
+    /// QP rows: the soft rows, then the increment rows.
+    pub fn m(&self) -> usize {
+        self.slacks() + self.rate_rows()
+    }
+
+    /// The move stage `k` (0-based, producing `x_{k+1}`) applies.
+    pub fn move_of(&self, k: usize) -> usize {
+        k.min(self.nc - 1)
+    }
+}
+
+/// The model's Jacobians, as nodes of its graph: what each stage linearises.
+#[derive(Clone, Debug)]
+pub struct Jacobians {
+    /// `d next / d x` (row-major, `ns x ns`) then `d next / d u` (`ns x nu`).
+    pub dynamics: Vec<Id>,
+    /// The observed quantities' values.
+    pub observed: Vec<Id>,
+    /// `d observed / d x`, row-major (`observed x ns`).
+    pub observed_dx: Vec<Id>,
+}
+
+impl Jacobians {
+    /// Differentiates the lowered model in its own graph.
+    pub fn new(lowered: &mut Lowered, layout: &Layout) -> Jacobians {
+        let g = &mut lowered.graph;
+        let vars: Vec<Id> = lowered.states.iter().chain(&lowered.inputs).copied().collect();
+        let jac = g.jacobian(&lowered.next, &vars);
+        let ns = layout.ns;
+        let mut dynamics: Vec<Id> = jac.iter().flat_map(|row| row[..ns].to_vec()).collect();
+        dynamics.extend(jac.iter().flat_map(|row| row[ns..].to_vec()));
+        let observed: Vec<Id> = layout
+            .observed
+            .iter()
+            .map(|q| match *q {
+                Quantity::State(i) => lowered.states[i],
+                Quantity::Output(k) => lowered.outputs[k],
+                _ => unreachable!("only states and outputs are observed"),
+            })
+            .collect();
+        let observed_dx = g
+            .jacobian(&observed, &lowered.states)
+            .into_iter()
+            .flatten()
+            .collect();
+        Jacobians {
+            dynamics,
+            observed,
+            observed_dx,
+        }
+    }
+}
+
+/// A value entering the condensing graph: known at compile time, or read at run time.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Entry {
+    /// A constant.
+    Constant(f64),
+    /// The `k`-th non-constant entry of its array.
+    Variable(usize),
+}
+
+/// Which Jacobian entries are constants and where the others are stored.
+pub fn classify(g: &Graph, ids: &[Id]) -> (Vec<Entry>, Vec<Id>) {
+    let mut variable = Vec::new();
+    let entries = ids
+        .iter()
+        .map(|id| match g.as_constant(*id) {
+            Some(c) => Entry::Constant(c),
+            None => {
+                variable.push(*id);
+                Entry::Variable(variable.len() - 1)
+            }
+        })
+        .collect();
+    (entries, variable)
+}
+
+/// What one stage reads: graph nodes (constants or placeholders).
+#[derive(Clone, Debug)]
+pub struct StageInputs {
+    /// `A_k` then `B_k`, as in [`Jacobians::dynamics`].
+    pub dynamics: Vec<Id>,
+    /// `ybar_{k+1}`.
+    pub observed: Vec<Id>,
+    /// `C_{k+1}`.
+    pub observed_dx: Vec<Id>,
+    /// Reference row `k + 1`.
+    pub reference: Vec<Id>,
+    /// 1 for the move this stage applies, 0 for the others.
+    pub applies: Vec<Id>,
+    /// Whether this is the last stage (the terminal terms apply).
+    pub terminal: bool,
+}
+
+/// The running state of the condensing: sensitivities and sums.
+#[derive(Clone, Debug)]
+pub struct Running {
+    /// `S_k`, row-major `ns x nuc`.
+    pub sens: Vec<Id>,
+    /// The Hessian's move block, lower triangle, row-major (`h[a][b]`, `b <= a`).
+    pub h: Vec<Id>,
+    /// The gradient's move part.
+    pub g: Vec<Id>,
+}
+
+/// A soft row at one stage: `coeffs . U` against `limit - offset`.
+#[derive(Clone, Debug)]
+pub struct SoftRow {
+    /// The moves' coefficients, `C S` for the quantity.
+    pub coeffs: Vec<Id>,
+    /// `ybar - C S ubar`.
+    pub offset: Id,
+}
+
+/// Builds condensing graphs for one layout.
+pub struct Condenser<'a> {
+    /// The layout.
+    pub layout: &'a Layout,
+    /// The graph being built.
+    pub graph: Graph,
+    /// The nominal moves, flattened.
+    pub ubar: Vec<Id>,
+}
+
+/// Index of `(a, b)`, `b <= a`, in a packed lower triangle.
+pub fn lower_index(a: usize, b: usize) -> usize {
+    a * (a + 1) / 2 + b
+}
+
+impl<'a> Condenser<'a> {
+    /// A condenser whose nominal moves are the graph's first `nuc` inputs.
+    pub fn new(layout: &'a Layout) -> Self {
+        let mut graph = Graph::new();
+        let ubar = (0..layout.nuc).map(|_| graph.input()).collect();
+        Condenser {
+            layout,
+            graph,
+            ubar,
+        }
+    }
+
+    /// The sums before any stage: the input and increment weights, against the input
+    /// reference and the previous input (`uref`, `uprev`: one node per input).
+    pub fn start(&mut self, uref: &[Id], uprev: &[Id]) -> Running {
+        let l = self.layout;
+        let g = &mut self.graph;
+        let zero = g.constant(0.0);
+        let mut h = vec![zero; l.nuc * (l.nuc + 1) / 2];
+        let mut grad = vec![zero; l.nuc];
+        for j in 0..l.nc {
+            for i in 0..l.nu {
+                let a = j * l.nu + i;
+                let (r, w) = (l.input_weight[i], l.rate_weight[i]);
+                // (u_j - uref)^2 R, (u_j - u_{j-1})^2 W and, from the next move, (u_{j+1} - u_j)^2 W.
+                let next = if j + 1 < l.nc { w } else { 0.0 };
+                let diag = g.constant(2.0 * (r + w + next));
+                h[lower_index(a, a)] = diag;
+                if j > 0 {
+                    h[lower_index(a, a - l.nu)] = g.constant(-2.0 * w);
+                }
+                let rr = g.scale(-2.0 * r, uref[i]);
+                grad[a] = rr;
+                if j == 0 {
+                    let ww = g.scale(-2.0 * w, uprev[i]);
+                    grad[a] = g.add(rr, ww);
+                }
+            }
+        }
+        Running {
+            sens: vec![zero; l.ns * l.nuc],
+            h,
+            g: grad,
+        }
+    }
+
+    /// Stage `k`'s share: `S_{k+1}`, the tracking terms at `x_{k+1}` added to the sums, and
+    /// the soft rows at `x_{k+1}` (one per soft side).
+    pub fn stage(&mut self, input: &StageInputs, run: &Running) -> (Running, Vec<SoftRow>) {
+        let l = self.layout;
+        let (ns, nu, nuc) = (l.ns, l.nu, l.nuc);
+        let g = &mut self.graph;
+        let a = |i: usize, j: usize| input.dynamics[i * ns + j];
+        let b = |i: usize, j: usize| input.dynamics[ns * ns + i * nu + j];
+        // S_{k+1} = A S_k + B E_m.
+        let mut sens = Vec::with_capacity(ns * nuc);
+        for i in 0..ns {
+            for c in 0..nuc {
+                let mut acc = g.constant(0.0);
+                for m in 0..ns {
+                    let t = g.mul(a(i, m), run.sens[m * nuc + c]);
+                    acc = g.add(acc, t);
+                }
+                let t = g.mul(b(i, c % nu), input.applies[c / nu]);
+                acc = g.add(acc, t);
+                sens.push(acc);
+            }
+        }
+        // G = C S_{k+1} and offset = ybar - G ubar, per observed quantity.
+        let mut coeffs = Vec::with_capacity(l.observed.len());
+        let mut offsets = Vec::with_capacity(l.observed.len());
+        for o in 0..l.observed.len() {
+            let row: Vec<Id> = (0..nuc)
+                .map(|c| {
+                    let mut acc = g.constant(0.0);
+                    for i in 0..ns {
+                        let t = g.mul(input.observed_dx[o * ns + i], sens[i * nuc + c]);
+                        acc = g.add(acc, t);
+                    }
+                    acc
+                })
+                .collect();
+            let mut offset = input.observed[o];
+            for c in 0..nuc {
+                let t = g.mul(row[c], self.ubar[c]);
+                offset = g.sub(offset, t);
+            }
+            coeffs.push(row);
+            offsets.push(offset);
+        }
+        // Tracking: q (G U + offset - r)^2 adds 2q G'G to H and 2q G'(offset - r) to g.
+        let mut h = run.h.clone();
+        let mut grad = run.g.clone();
+        let terminal = if input.terminal { &l.terminal[..] } else { &[] };
+        for t in l.track.iter().chain(terminal) {
+            if t.weight == 0.0 {
+                continue;
+            }
+            let row = &coeffs[t.observed];
+            let d = g.sub(offsets[t.observed], input.reference[t.column]);
+            for p in 0..nuc {
+                let wp = g.scale(2.0 * t.weight, row[p]);
+                let gp = g.mul(wp, d);
+                grad[p] = g.add(grad[p], gp);
+                for q in 0..=p {
+                    let hpq = g.mul(wp, row[q]);
+                    h[lower_index(p, q)] = g.add(h[lower_index(p, q)], hpq);
+                }
+            }
+        }
+        let rows = l
+            .soft
+            .iter()
+            .map(|s| SoftRow {
+                coeffs: coeffs[s.observed].clone(),
+                offset: offsets[s.observed],
+            })
+            .collect();
+        (Running { sens, h, g: grad }, rows)
+    }
+}

@@ -1,0 +1,319 @@
+//! Rust code from the model: typed records, the dimensions, the model functions generic
+//! over [`Scalar`](mpc_runtime::Scalar), the problem description for the generic path, and
+//! the controller with its condensed-QP solver ([`solver`]).
+
+mod code;
+mod records;
+mod solver;
+
+use proc_macro2::TokenStream;
+use quote::{format_ident, quote};
+
+use crate::condense::{Jacobians, Layout, classify};
+use crate::model::{Discretization, Limit, Lowered, Mode, Model, Quantity, Runtime};
+use code::straight_line;
+
+pub use code::StraightLine;
+
+/// The code for one `mpc!` instance, or the mistakes only the generator can see (a `qp`
+/// model that is not linear, a Hessian that is not positive definite).
+pub fn controller(model: &Model) -> syn::Result<TokenStream> {
+    let mut lowered = model.lower();
+    let layout = Layout::new(model);
+    let jacobians = Jacobians::new(&mut lowered, &layout);
+    if let Mode::Sqp { .. } = model.mode {
+        return Err(syn::Error::new(
+            model.mode_span,
+            "`sqp` is not available yet: use `solver ltv;` (one linearisation per call)",
+        ));
+    }
+    let functions = ModelFunctions::new(model, &lowered, &jacobians);
+    let linear = functions.jacobian.1.is_empty() && functions.observe_jacobian.1.is_empty();
+    if model.mode == Mode::Qp && !linear {
+        return Err(syn::Error::new(
+            model.mode_span,
+            "`qp` needs a linear model with constant coefficients, but the Jacobian of the \
+             dynamics or of an output depends on the state, input or a run-time parameter: \
+             use `solver ltv;`",
+        ));
+    }
+    let records = records::records(model, &layout);
+    let model_fns = functions.emit(model);
+    let description = description(model, &layout);
+    let solver = solver::solver(model, &layout, &functions)?;
+    let (solver_fields, solver_impl) = (&solver.fields, &solver.items);
+    let name = &model.name;
+    let vis = &model.vis;
+    let attrs = &model.attrs;
+    let (ns, nu, np) = (layout.ns, layout.nu, functions.params);
+    let nout = model.outputs.len();
+    let (n, m, nsl) = (layout.n(), layout.m(), layout.slacks());
+    let (horizon, moves, nr) = (layout.np, layout.nc, layout.reference.len());
+    let doc = format!(
+        "The controller's workspace: its QP ({n} variables, {m} rows), the previous moves \
+         (its warm start) and the condensing arrays. Create it once; [`{name}::solve`] \
+         allocates nothing."
+    );
+    Ok(quote! {
+        #( #attrs )*
+        #[doc = ""]
+        #[doc = #doc]
+        #[derive(Clone, Debug)]
+        #vis struct #name<T = f64> {
+            #solver_fields
+        }
+
+        #records
+
+        impl #name {
+            /// Number of states.
+            pub const STATES: usize = #ns;
+            /// Number of inputs.
+            pub const INPUTS: usize = #nu;
+            /// Number of scalar run-time parameters.
+            pub const PARAMS: usize = #np;
+            /// Number of declared outputs.
+            pub const OUTPUTS: usize = #nout;
+            /// Prediction horizon `Np`.
+            pub const HORIZON: usize = #horizon;
+            /// Control moves `Nc` (the last one held to `Np`).
+            pub const MOVES: usize = #moves;
+            /// Columns of the reference window.
+            pub const REFERENCE: usize = #nr;
+            /// Slack variables (one per soft bound, side and stage).
+            pub const SLACKS: usize = #nsl;
+            /// Variables of the condensed QP: the moves, then the slacks.
+            pub const QP_VARIABLES: usize = #n;
+            /// General rows of the condensed QP: the soft rows, then the increment rows.
+            pub const QP_ROWS: usize = #m;
+
+            #model_fns
+        }
+
+        impl<T> ::mpc_runtime::mpc::Model for #name<T> {
+            const DESCRIPTION: ::mpc_runtime::mpc::Description = #description;
+
+            fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
+                let x: [S; #ns] = ::core::array::from_fn(|i| x[i]);
+                let u: [S; #nu] = ::core::array::from_fn(|i| u[i]);
+                let p: [S; #np] = ::core::array::from_fn(|i| p[i]);
+                next.copy_from_slice(&#name::step(&x, &u, &p));
+            }
+
+            fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+                let x: [S; #ns] = ::core::array::from_fn(|i| x[i]);
+                let p: [S; #np] = ::core::array::from_fn(|i| p[i]);
+                y.copy_from_slice(&#name::outputs(&x, &p));
+            }
+        }
+
+        #solver_impl
+    })
+}
+
+/// The model functions and which of their Jacobian entries are not constants.
+pub struct ModelFunctions {
+    /// The declared right-hand side.
+    pub rhs: StraightLine,
+    /// The discrete step.
+    pub step: StraightLine,
+    /// The declared outputs.
+    pub outputs: StraightLine,
+    /// The step and its non-constant Jacobian entries; the entry map of `A` then `B`.
+    pub jacobian: (Vec<crate::condense::Entry>, Vec<crate::symbolic::Id>),
+    /// The step and the non-constant Jacobian entries, as code.
+    pub linearize: StraightLine,
+    /// The observed quantities' entry map of `d y / d x`.
+    pub observe_jacobian: (Vec<crate::condense::Entry>, Vec<crate::symbolic::Id>),
+    /// The observed values and the non-constant entries of `d y / d x`, as code.
+    pub observe: StraightLine,
+    /// Scalar run-time parameters.
+    pub params: usize,
+}
+
+impl ModelFunctions {
+    fn new(model: &Model, lowered: &Lowered, jac: &Jacobians) -> ModelFunctions {
+        let g = &lowered.graph;
+        let (ns, nu) = (model.states.len(), model.inputs.len());
+        let s = quote!(S);
+        let arg = move |k: u32| {
+            let k = k as usize;
+            if k < ns {
+                quote!(x[#k])
+            } else if k < ns + nu {
+                let k = k - ns;
+                quote!(u[#k])
+            } else {
+                let k = k - ns - nu;
+                quote!(p[#k])
+            }
+        };
+        let jacobian = classify(g, &jac.dynamics);
+        let observe_jacobian = classify(g, &jac.observed_dx);
+        let lin_outputs: Vec<_> = lowered.next.iter().chain(&jacobian.1).copied().collect();
+        let obs_outputs: Vec<_> = jac
+            .observed
+            .iter()
+            .chain(&observe_jacobian.1)
+            .copied()
+            .collect();
+        ModelFunctions {
+            rhs: straight_line(g, &lowered.rhs, &s, "t", &arg),
+            step: straight_line(g, &lowered.next, &s, "t", &arg),
+            outputs: straight_line(g, &lowered.outputs, &s, "t", &arg),
+            linearize: straight_line(g, &lin_outputs, &s, "t", &arg),
+            observe: straight_line(g, &obs_outputs, &s, "t", &arg),
+            jacobian,
+            observe_jacobian,
+            params: lowered.runtime.len(),
+        }
+    }
+
+    fn emit(&self, model: &Model) -> TokenStream {
+        let (ns, nu, np) = (model.states.len(), model.inputs.len(), self.params);
+        let nout = model.outputs.len();
+        let array = |sl: &StraightLine, range: std::ops::Range<usize>| {
+            let v = &sl.values[range];
+            quote!([ #( #v ),* ])
+        };
+        let body = |sl: &StraightLine, len: usize| {
+            let b = &sl.body;
+            let a = array(sl, 0..len);
+            quote!({ #b #a })
+        };
+        let rhs = body(&self.rhs, ns);
+        let step = body(&self.step, ns);
+        let outputs = body(&self.outputs, nout);
+        let nj = self.jacobian.1.len();
+        let lin = {
+            let b = &self.linearize.body;
+            let (a, j) = (array(&self.linearize, 0..ns), array(&self.linearize, ns..ns + nj));
+            quote!({ #b (#a, #j) })
+        };
+        let no = self.observe.values.len() - self.observe_jacobian.1.len();
+        let noj = self.observe_jacobian.1.len();
+        let obs = {
+            let b = &self.observe.body;
+            let (a, j) = (array(&self.observe, 0..no), array(&self.observe, no..no + noj));
+            quote!({ #b (#a, #j) })
+        };
+        let rhs_doc = match model.discretization {
+            Discretization::Discrete => "The declared dynamics: `x+ = f(x, u, p)`.",
+            _ => "The declared continuous dynamics: `x' = f(x, u, p)`.",
+        };
+        let lin_doc = format!(
+            "The step and its Jacobian's {nj} non-constant entries (of `d x+ / d x`, \
+             row-major, then `d x+ / d u`; the constant ones are folded into the condensing)."
+        );
+        let obs_doc = format!(
+            "The {no} observed quantities (tracked or bounded states and outputs) and the \
+             {noj} non-constant entries of their Jacobian in the states."
+        );
+        let allow = quote!(#[allow(unused_variables, clippy::all)]);
+        quote! {
+            #[doc = #rhs_doc]
+            #allow
+            pub fn dynamics<S: ::mpc_runtime::Scalar>(x: &[S; #ns], u: &[S; #nu], p: &[S; #np]) -> [S; #ns] #rhs
+
+            /// The discrete model over one sample: the declared dynamics, discretised.
+            #allow
+            pub fn step<S: ::mpc_runtime::Scalar>(x: &[S; #ns], u: &[S; #nu], p: &[S; #np]) -> [S; #ns] #step
+
+            /// The declared outputs.
+            #allow
+            pub fn outputs<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np]) -> [S; #nout] #outputs
+
+            #[doc = #lin_doc]
+            #allow
+            pub fn linearize<S: ::mpc_runtime::Scalar>(x: &[S; #ns], u: &[S; #nu], p: &[S; #np]) -> ([S; #ns], [S; #nj]) #lin
+
+            #[doc = #obs_doc]
+            #allow
+            pub fn observe<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np]) -> ([S; #no], [S; #noj]) #obs
+        }
+    }
+}
+
+/// The run-time description: `mpc_runtime::mpc::Description` as a constant expression.
+fn description(model: &Model, layout: &Layout) -> TokenStream {
+    let rt = quote!(::mpc_runtime::mpc);
+    let name = model.name.to_string();
+    let strings = |v: &[syn::Ident]| {
+        let s = v.iter().map(|i| i.to_string());
+        quote!(&[ #( #s ),* ])
+    };
+    let scalars: Vec<syn::Ident> = model
+        .runtime
+        .iter()
+        .filter_map(|r| match r {
+            Runtime::Scalar(n) => Some(n.clone()),
+            Runtime::Array { .. } => None,
+        })
+        .collect();
+    let outputs: Vec<syn::Ident> = model.outputs.iter().map(|(n, _)| n.clone()).collect();
+    let quantity = |q: &Quantity| match *q {
+        Quantity::State(k) => quote!(#rt::Quantity::State(#k)),
+        Quantity::Output(k) => quote!(#rt::Quantity::Output(#k)),
+        Quantity::Input(k) => quote!(#rt::Quantity::Input(#k)),
+        Quantity::InputRate(k) => quote!(#rt::Quantity::InputRate(#k)),
+    };
+    let limit = |l: &Limit| match *l {
+        Limit::None => quote!(#rt::Limit::None),
+        Limit::Constant(v) => quote!(#rt::Limit::Constant(#v)),
+        Limit::Runtime { index, negated } => {
+            quote!(#rt::Limit::Runtime { index: #index, negated: #negated })
+        }
+    };
+    let weighted = |t: &Option<crate::model::Tracking>| {
+        let items = t.iter().flat_map(|t| {
+            t.targets.iter().zip(&t.weights).map(|(q, w)| {
+                let q = quantity(q);
+                quote!((#q, #w))
+            })
+        });
+        quote!(&[ #( #items ),* ])
+    };
+    let reference = layout.reference.iter().map(quantity);
+    let bounds = model.bounds.iter().map(|b| {
+        let (q, lo, hi) = (quantity(&b.quantity), limit(&b.lower), limit(&b.upper));
+        let soft = match b.soft {
+            Some(w) => quote!(Some(#w)),
+            None => quote!(None),
+        };
+        quote!(#rt::Bound { quantity: #q, lower: #lo, upper: #hi, soft: #soft })
+    });
+    let mode = match model.mode {
+        Mode::Qp => quote!(#rt::Mode::Qp),
+        Mode::Ltv => quote!(#rt::Mode::Ltv),
+        Mode::Rti => quote!(#rt::Mode::Rti),
+        Mode::Sqp { max_iter, tol } => quote!(#rt::Mode::Sqp { max_iter: #max_iter, tol: #tol }),
+    };
+    let (states, inputs) = (strings(&model.states), strings(&model.inputs));
+    let (params, outputs) = (strings(&scalars), strings(&outputs));
+    let (track, terminal) = (weighted(&model.cost.track), weighted(&model.cost.terminal));
+    let (iw, rw) = (&layout.input_weight, &layout.rate_weight);
+    let (np, nc) = (layout.np, layout.nc);
+    quote! {
+        #rt::Description {
+            name: #name,
+            states: #states,
+            inputs: #inputs,
+            params: #params,
+            outputs: #outputs,
+            prediction: #np,
+            control: #nc,
+            reference: &[ #( #reference ),* ],
+            track: #track,
+            terminal: #terminal,
+            input_weight: &[ #( #iw ),* ],
+            input_rate_weight: &[ #( #rw ),* ],
+            bounds: &[ #( #bounds ),* ],
+            mode: #mode,
+        }
+    }
+}
+
+/// The identifier `{name}{suffix}`.
+pub(crate) fn type_name(model: &Model, suffix: &str) -> syn::Ident {
+    format_ident!("{}{}", model.name, suffix)
+}

@@ -1,0 +1,298 @@
+//! What every generated controller shares: the outcome types of `solve`, and the run-time
+//! description of its problem that the generic path consumes.
+//!
+//! The problem a controller solves at each call (the conventions are fixed here, and both
+//! the generated code and the witness follow them):
+//!
+//! ```text
+//! minimise   sum_{k=1..Np} sum_t  q_t (y_t(x_k) - r_{k,t})^2          tracking
+//!          +               sum_t  qf_t (y_t(x_Np) - r_{Np,t})^2         terminal
+//!          + sum_{j=0..Nc-1} sum_i R_i (u_{j,i} - uref_i)^2              input, once per move
+//!          + sum_{j=0..Nc-1} sum_i W_i (u_{j,i} - u_{j-1,i})^2           rate, u_{-1} = previous
+//!          + sum_slacks  (w s + w * SOFT_L2_PER_L1 * s^2)                soft bounds
+//! subject to x_{k+1} = F(x_k, u_{m(k)}, p),  m(k) = min(k, Nc - 1)      move blocking
+//!            hard input bounds on every move, hard increment bounds on u_j - u_{j-1}
+//!            lo - s <= y(x_k) <= hi + s,  s >= 0, k = 1..Np              soft bounds
+//! ```
+//!
+//! Slacks are ordered bound by bound (in declaration order, one bound per quantity), then
+//! side (lower, then upper, where the side exists), then stage `k = 1..Np`. A linear model
+//! (mode `qp`) is solved exactly; a nonlinear one (mode `ltv`) is linearised once per call
+//! along the trajectory simulated from the current state with the previous moves shifted by
+//! one stage (`[u0, u1, .., u_{Nc-1}]` becomes `[u1, .., u_{Nc-1}, u_{Nc-1}]`).
+
+use crate::qp::QpStatus;
+
+/// Each slack's quadratic weight, as a fraction of its l1 weight: small, so the l1 penalty
+/// stays exact, and positive, so the QP Hessian stays positive definite.
+pub const SOFT_L2_PER_L1: f64 = 1e-2;
+
+/// How a solve that returned a usable answer ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Status {
+    /// The QP was solved to its tolerance.
+    Converged,
+    /// The QP solver stopped at its iteration cap: the moves satisfy the hard input bounds,
+    /// increment rows may be violated by up to the step's `max_row_violation`.
+    MaxIterations,
+}
+
+/// Which argument of `solve` was unusable.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Argument {
+    /// The measured state.
+    State,
+    /// The reference window or the input reference.
+    Reference,
+    /// The previous applied input.
+    PreviousInput,
+    /// A run-time parameter.
+    Params,
+}
+
+/// Why `solve` gave no answer. The controller is unchanged by a failed call.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SolveError {
+    /// A NaN or infinity in an argument.
+    NonFinite(Argument),
+    /// The model produced a NaN or infinity along the predicted trajectory (e.g. `sqrt` of
+    /// a negative number, or a state that diverges over the horizon).
+    ModelNonFinite,
+    /// The hard constraints contradict each other (e.g. increment bounds that exclude the
+    /// input box from the previous input, or a run-time lower bound above its upper bound).
+    Infeasible,
+    /// The QP's Hessian is not numerically positive definite (a weight too small for the
+    /// problem to have a unique minimiser).
+    NotConvex,
+    /// The QP data became non-finite (overflow in the condensing).
+    QpNonFinite,
+}
+
+impl SolveError {
+    /// The error for a failed QP status (`None` for a usable one).
+    pub fn from_qp(status: QpStatus) -> Option<SolveError> {
+        match status {
+            QpStatus::Solved | QpStatus::MaxIterations => None,
+            QpStatus::Infeasible => Some(SolveError::Infeasible),
+            QpStatus::NotConvex => Some(SolveError::NotConvex),
+            QpStatus::NonFinite => Some(SolveError::QpNonFinite),
+        }
+    }
+}
+
+impl core::fmt::Display for SolveError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            SolveError::NonFinite(a) => write!(f, "non-finite value in the {a:?} argument"),
+            SolveError::ModelNonFinite => {
+                write!(f, "the model is non-finite along the predicted trajectory")
+            }
+            SolveError::Infeasible => write!(f, "the hard constraints contradict each other"),
+            SolveError::NotConvex => write!(f, "the QP Hessian is not positive definite"),
+            SolveError::QpNonFinite => write!(f, "the condensed QP is non-finite"),
+        }
+    }
+}
+
+/// A quantity a cost term or a bound applies to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Quantity {
+    /// State `k`.
+    State(usize),
+    /// Declared output `k` (a function of the states and run-time parameters).
+    Output(usize),
+    /// Input `k`, on every move.
+    Input(usize),
+    /// The increment of input `k`: against the previous applied input, then between moves.
+    InputRate(usize),
+}
+
+/// A bound's value.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Limit {
+    /// Absent (infinite).
+    None,
+    /// A literal.
+    Constant(f64),
+    /// Scalar run-time parameter `index`, negated if `negated`.
+    Runtime {
+        /// Which run-time parameter.
+        index: usize,
+        /// Written `-name`.
+        negated: bool,
+    },
+}
+
+impl Limit {
+    /// The value for the given run-time parameters; `None` when absent.
+    pub fn value(&self, params: &[f64]) -> Option<f64> {
+        match *self {
+            Limit::None => None,
+            Limit::Constant(v) => Some(v),
+            Limit::Runtime { index, negated } => {
+                let v = params[index];
+                Some(if negated { -v } else { v })
+            }
+        }
+    }
+}
+
+/// A bound on one quantity.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Bound {
+    /// What is bounded.
+    pub quantity: Quantity,
+    /// Lower limit.
+    pub lower: Limit,
+    /// Upper limit.
+    pub upper: Limit,
+    /// The l1 weight of its slacks, for a soft bound; `None` for a hard one.
+    pub soft: Option<f64>,
+}
+
+/// A weighted tracking term: quantity and weight.
+pub type Weighted = (Quantity, f64);
+
+/// The solver mode.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Mode {
+    /// One QP, for a linear model.
+    Qp,
+    /// One QP linearised along the shifted previous solution.
+    Ltv,
+    /// One real-time iteration per call.
+    Rti,
+    /// Sequential quadratic programming.
+    Sqp {
+        /// Iteration cap.
+        max_iter: usize,
+        /// Scaled KKT tolerance.
+        tol: f64,
+    },
+}
+
+/// Everything about a controller's problem except its equations, which come through
+/// [`Model`]: what the generic path needs to build and solve the same problem its own way.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Description {
+    /// The controller's name.
+    pub name: &'static str,
+    /// State names, in order.
+    pub states: &'static [&'static str],
+    /// Input names, in order.
+    pub inputs: &'static [&'static str],
+    /// Scalar run-time parameter names, in order.
+    pub params: &'static [&'static str],
+    /// Output names, in order.
+    pub outputs: &'static [&'static str],
+    /// Prediction horizon `Np`.
+    pub prediction: usize,
+    /// Control moves `Nc`.
+    pub control: usize,
+    /// The quantities with a reference column, in the column order of the reference window.
+    pub reference: &'static [Quantity],
+    /// Stage tracking terms (stages `1..Np`).
+    pub track: &'static [Weighted],
+    /// Terminal terms (stage `Np`, in addition).
+    pub terminal: &'static [Weighted],
+    /// Input weights, one per input (applied once per move), against the input reference.
+    pub input_weight: &'static [f64],
+    /// Increment weights, one per input.
+    pub input_rate_weight: &'static [f64],
+    /// Bounds, in declaration order.
+    pub bounds: &'static [Bound],
+    /// The solver mode.
+    pub mode: Mode,
+}
+
+impl Description {
+    /// The column of `q` in the reference window.
+    pub fn reference_column(&self, q: Quantity) -> Option<usize> {
+        self.reference.iter().position(|r| *r == q)
+    }
+
+    /// The number of slacks: one per soft bound, existing side and stage.
+    pub fn slacks(&self) -> usize {
+        self.bounds
+            .iter()
+            .filter(|b| b.soft.is_some())
+            .map(|b| {
+                usize::from(b.lower != Limit::None) + usize::from(b.upper != Limit::None)
+            })
+            .sum::<usize>()
+            * self.prediction
+    }
+}
+
+/// A controller's equations, generic over the number type, for the generic path: slices of
+/// the declared lengths (a wrong length panics; the generated `solve` never calls these).
+pub trait Model {
+    /// The rest of the problem.
+    const DESCRIPTION: Description;
+    /// The discrete model over one sample: `next = F(x, u, p)`.
+    fn step_into<S: crate::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]);
+    /// The declared outputs at `x`.
+    fn outputs_into<S: crate::Scalar>(x: &[S], p: &[S], y: &mut [S]);
+}
+
+/// A fixed-capacity list with an active count: a run-time array parameter (e.g. the
+/// obstacles), of which the first `len` entries are in use.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Slots<T, const N: usize> {
+    items: [T; N],
+    len: usize,
+}
+
+impl<T: Copy + Default, const N: usize> Default for Slots<T, N> {
+    fn default() -> Self {
+        Self {
+            items: [T::default(); N],
+            len: 0,
+        }
+    }
+}
+
+impl<T: Copy + Default, const N: usize> Slots<T, N> {
+    /// The capacity.
+    pub const CAPACITY: usize = N;
+
+    /// The first `min(len, N)` entries of `items` in use.
+    pub fn from_slice(items: &[T]) -> Self {
+        let mut s = Self::default();
+        for x in items.iter().take(N) {
+            s.items[s.len] = *x;
+            s.len += 1;
+        }
+        s
+    }
+
+    /// Appends `x`; `Err(x)` when full.
+    pub fn push(&mut self, x: T) -> Result<(), T> {
+        if self.len == N {
+            return Err(x);
+        }
+        self.items[self.len] = x;
+        self.len += 1;
+        Ok(())
+    }
+
+    /// Empties the list.
+    pub fn clear(&mut self) {
+        self.len = 0;
+    }
+
+    /// The entries in use.
+    pub fn as_slice(&self) -> &[T] {
+        &self.items[..self.len]
+    }
+
+    /// How many entries are in use.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether no entry is in use.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+}
