@@ -171,8 +171,8 @@ fn mistakes_are_reported_with_our_messages() {
             "- 2 <= r <= 2 soft(1e3);",
             "- 2 <= r <= 2;",
         ),
-        ("section twice", "solver sqp", "solver qp; solver sqp"),
-        ("unknown solver", "solver sqp", "solver fast"),
+        ("section twice", "solver rti", "solver qp; solver rti"),
+        ("unknown solver", "solver rti", "solver fast"),
     ];
     let messages = [
         "unknown name `rr`",
