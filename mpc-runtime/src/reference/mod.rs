@@ -4,4 +4,5 @@
 //! runtime-sized, heap-using, built on Clarabel. Generated solvers are verified against it;
 //! it must never share algorithmic code with them.
 
+pub mod mpc;
 pub mod qp;
