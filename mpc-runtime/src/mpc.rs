@@ -216,9 +216,7 @@ impl Description {
         self.bounds
             .iter()
             .filter(|b| b.soft.is_some())
-            .map(|b| {
-                usize::from(b.lower != Limit::None) + usize::from(b.upper != Limit::None)
-            })
+            .map(|b| usize::from(b.lower != Limit::None) + usize::from(b.upper != Limit::None))
             .sum::<usize>()
             * self.prediction
     }

@@ -101,3 +101,51 @@ proptest! {
         }
     }
 }
+
+/// The ASR tracker sketch (looped condensing, soft state bounds with a run-time limit,
+/// increment bounds) solves steps along a drifting path as the witness does.
+#[test]
+fn asr_tracker_agrees_with_the_witness() {
+    use crate::controllers::{Case, agree, arr, decision, in_box, window};
+    let mut c = AsrTracker::new();
+    const { assert!(!AsrTracker::UNROLLED) };
+    let strategy = (
+        in_box(
+            vec![-0.2, -0.2, -0.3, 0.0, -0.5],
+            vec![0.2, 0.2, 0.3, 0.6, 0.5],
+        ),
+        (0.1..0.8f64, -0.5..0.5f64),
+        0.3..1.0f64,
+        prop::collection::vec(in_box(vec![-1.0; 4], vec![1.0; 4]), 2),
+    )
+        .prop_map(|(state, (speed, heading), u_max, previous_moves)| Case {
+            state,
+            track: (1..=20)
+                .map(|k| {
+                    let s = speed * 0.05 * k as f64;
+                    vec![s * heading.cos(), s * heading.sin(), heading]
+                })
+                .collect(),
+            input_reference: vec![0.0; 4],
+            previous_input: previous_moves[0].clone(),
+            params: vec![u_max],
+            previous_moves,
+        });
+    let t = agree::<AsrTracker>(40, strategy, &mut |case| {
+        c.set_moves(&std::array::from_fn(|j| {
+            AsrTrackerInput::from_array(arr(&case.previous_moves[j]))
+        }));
+        let reference = AsrTrackerReference {
+            track: window(&case.track),
+            input: AsrTrackerInput::from_array(arr(&case.input_reference)),
+            previous_input: AsrTrackerInput::from_array(arr(&case.previous_input)),
+        };
+        let step = c.solve(
+            &AsrTrackerState::from_array(arr(&case.state)),
+            &reference,
+            &AsrTrackerParams::from_scalars(arr(&case.params)),
+        )?;
+        Ok(decision(&step.moves.map(|m| m.to_array()), &step.slacks))
+    });
+    assert!(t.soft_active > 0 && t.rate_active > 0);
+}

@@ -1,7 +1,9 @@
 //! The workspace's integration tests, one binary (links dominate CI time).
 
 mod config;
+mod controllers;
 mod emit;
+mod generated;
 mod model;
 mod parse;
 mod qp;

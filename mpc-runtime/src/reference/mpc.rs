@@ -175,13 +175,12 @@ pub fn solve<M: Model>(data: &StepData) -> StepSolution {
     };
     // Tracking, linearised for outputs: y = c x + (ybar - c xbar).
     for k in 1..=np {
-        let terms = d
-            .track
-            .iter()
-            .chain(if k == np { d.terminal } else { &[] });
+        let terms = d.track.iter().chain(if k == np { d.terminal } else { &[] });
         for (q, w) in terms {
             let (ybar, c) = quantity::<M>(*q, &xbar[k], p);
-            let col = d.reference_column(*q).expect("tracked quantities have a column");
+            let col = d
+                .reference_column(*q)
+                .expect("tracked quantities have a column");
             let cx: f64 = c.iter().zip(&xbar[k]).map(|(a, b)| a * b).sum();
             let e0 = ybar - cx - data.track[k - 1][col];
             for i in 0..ns {

@@ -187,14 +187,20 @@ impl ModelFunctions {
         let nj = self.jacobian.1.len();
         let lin = {
             let b = &self.linearize.body;
-            let (a, j) = (array(&self.linearize, 0..ns), array(&self.linearize, ns..ns + nj));
+            let (a, j) = (
+                array(&self.linearize, 0..ns),
+                array(&self.linearize, ns..ns + nj),
+            );
             quote!({ #b (#a, #j) })
         };
         let no = self.observe.values.len() - self.observe_jacobian.1.len();
         let noj = self.observe_jacobian.1.len();
         let obs = {
             let b = &self.observe.body;
-            let (a, j) = (array(&self.observe, 0..no), array(&self.observe, no..no + noj));
+            let (a, j) = (
+                array(&self.observe, 0..no),
+                array(&self.observe, no..no + noj),
+            );
             quote!({ #b (#a, #j) })
         };
         let rhs_doc = match model.discretization {

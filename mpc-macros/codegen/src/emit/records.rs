@@ -115,6 +115,8 @@ pub fn records(model: &Model, layout: &Layout) -> TokenStream {
     let array_checks = arrays.iter().map(|(a, _, _)| {
         quote!(self.#a.as_slice().iter().all(|e| e.to_array().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))))
     });
+    let scalar_index = 0..np;
+    let rest = (!arrays.is_empty() || scalars.is_empty()).then(|| quote!(..Default::default()));
     let array_names: Vec<&Ident> = arrays.iter().map(|(a, _, _)| a).collect();
     let marker_default = (scalars.is_empty() && arrays.is_empty())
         .then(|| quote!(_scalar: ::core::marker::PhantomData,));
@@ -142,6 +144,14 @@ pub fn records(model: &Model, layout: &Layout) -> TokenStream {
             /// The scalar parameters in declaration order.
             pub fn scalars(&self) -> [S; #np] {
                 [ #( self.#scalars ),* ]
+            }
+        }
+
+        impl<S: Copy + Default> #params<S> {
+            /// Parameters with these scalars (in declaration order) and empty arrays.
+            #[allow(unused_variables)]
+            pub fn from_scalars(values: [S; #np]) -> Self {
+                Self { #( #scalars: values[#scalar_index], )* #rest }
             }
         }
 

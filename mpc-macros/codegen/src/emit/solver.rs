@@ -157,7 +157,11 @@ struct Store {
 
 /// The code computing `stores` from a graph: per-solve assignments of the non-constant
 /// ones, and (for `init`) assignments of the constant ones.
-fn emit_stores(graph: &Graph<'_>, stores: &[Store], prefix: &str) -> (TokenStream, TokenStream, usize) {
+fn emit_stores(
+    graph: &Graph<'_>,
+    stores: &[Store],
+    prefix: &str,
+) -> (TokenStream, TokenStream, usize) {
     let ty = quote!(T);
     let g = &graph.c.graph;
     let (constants, variables): (Vec<&Store>, Vec<&Store>) =
@@ -250,12 +254,18 @@ struct Condensing {
 fn applies_constants(g: &mut Graph<'_>, k: usize) -> Vec<Id> {
     let l = g.c.layout;
     (0..l.nc)
-        .map(|j| g.c.graph.constant(if l.move_of(k) == j { 1.0 } else { 0.0 }))
+        .map(|j| {
+            g.c.graph
+                .constant(if l.move_of(k) == j { 1.0 } else { 0.0 })
+        })
         .collect()
 }
 
 /// All stages chained in one graph.
-fn unrolled<'a>(layout: &'a Layout, f: &ModelFunctions) -> (Graph<'a>, Running, Vec<(TokenStream, Vec<SoftRow>)>) {
+fn unrolled<'a>(
+    layout: &'a Layout,
+    f: &ModelFunctions,
+) -> (Graph<'a>, Running, Vec<(TokenStream, Vec<SoftRow>)>) {
     let mut g = Graph::new(layout);
     let mut run = g.start();
     let mut rows = Vec::new();
@@ -342,7 +352,9 @@ fn condensing(layout: &Layout, f: &ModelFunctions, qp_mode: bool, unroll: bool) 
             }
         }
         let grad = (0..nuc).map(|a| g.input(Source::G(a))).collect();
-        let applies = (0..layout.nc).map(|j| g.input(Source::Applies(j))).collect();
+        let applies = (0..layout.nc)
+            .map(|j| g.input(Source::Applies(j)))
+            .collect();
         let input = g.stage_inputs(f, Stage::Loop, applies, terminal);
         let run = Running { sens, h, g: grad };
         let (next, rows) = g.c.stage(&input, &run);
@@ -425,7 +437,11 @@ fn inverse_factor(h: &[Vec<f64>]) -> Option<Vec<Vec<f64>>> {
     if l_inv.iter().any(|x| !x.is_finite()) {
         return None;
     }
-    Some((0..n).map(|i| (0..n).map(|j| l_inv[(i, j)]).collect()).collect())
+    Some(
+        (0..n)
+            .map(|i| (0..n).map(|j| l_inv[(i, j)]).collect())
+            .collect(),
+    )
 }
 
 fn limit_expr(l: &Limit) -> Option<TokenStream> {
@@ -613,14 +629,38 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
     let generated_ops = np * per_stage_model_ops + cond.operations + np * f.step.operations;
     let last_move = nc - 1;
     let factored = cond.hessian.is_some();
-    let loop_note = if unroll { "unrolled" } else { "looped over the stages" };
+    let loop_note = if unroll {
+        "unrolled"
+    } else {
+        "looped over the stages"
+    };
     let solve_doc = format!(
         "Solves one step: simulates the model from `state` under the previous moves shifted \
          by one stage{}, condenses ({loop_note}), solves the QP (warm-started from the \
          previous working set) and returns the moves. Allocates nothing and never panics: \
          an unusable argument or outcome is an `Err`, and leaves the controller as it was.",
-        if qp_mode { "" } else { ", linearising along the way" }
+        if qp_mode {
+            ""
+        } else {
+            ", linearising along the way"
+        }
     );
+    let (offset_field, offset_init) = if nsoft > 0 {
+        (
+            quote!(offset: [T; #nsoft],),
+            quote!(offset: [#zero; #nsoft],),
+        )
+    } else {
+        (TokenStream::new(), TokenStream::new())
+    };
+    let (looped_fields, looped_init) = if unroll {
+        (TokenStream::new(), TokenStream::new())
+    } else {
+        (
+            quote!(sens: [[T; #nuc]; #ns], hsum: [[T; #nuc]; #nuc], gsum: [T; #nuc],),
+            quote!(sens: [[#zero; #nuc]; #ns], hsum: [[#zero; #nuc]; #nuc], gsum: [#zero; #nuc],),
+        )
+    };
     let fields = quote! {
         qp: #rt::qp::QpProblem<T, #n, #m>,
         solver: #rt::qp::DenseQpSolver<T, #n, #m>,
@@ -631,10 +671,8 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
         jac: [[T; #nj]; #np],
         obs: [[T; #no]; #np],
         obs_jac: [[T; #noj]; #np],
-        offset: [T; #nsoft],
-        sens: [[T; #nuc]; #ns],
-        hsum: [[T; #nuc]; #nuc],
-        gsum: [T; #nuc],
+        #offset_field
+        #looped_fields
     };
     let items = quote! {
         impl #name {
@@ -665,10 +703,8 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                     jac: [[#zero; #nj]; #np],
                     obs: [[#zero; #no]; #np],
                     obs_jac: [[#zero; #noj]; #np],
-                    offset: [#zero; #nsoft],
-                    sens: [[#zero; #nuc]; #ns],
-                    hsum: [[#zero; #nuc]; #nuc],
-                    gsum: [#zero; #nuc],
+                    #offset_init
+                    #looped_init
                 };
                 c.init();
                 c

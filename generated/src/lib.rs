@@ -1,0 +1,21 @@
+//! The expansions of the `mpc!` instances in `specs/`, formatted and compiled.
+//!
+//! Each module is written by `cargo run -p mpc-regenerate` from the spec file of the same
+//! name; `mpc-tests` fails when one is stale. The instances:
+//!
+//! - [`double_integrator`]: linear, mode `qp` (prediction, Hessian and factor are constants);
+//! - [`mass_spring`]: linear, run-time input bounds, soft bounds on a state and an output;
+//! - [`unicycle`]: nonlinear, RK4 with sub-steps, mode `ltv`, tracking declared outputs; also
+//!   as `UnicycleLooped`, its condensing a loop over the stages;
+//! - [`rate_limited`]: increment bounds given at run time.
+#![no_std]
+
+// The expansions are prettyplease's formatting, which the staleness test compares.
+#[rustfmt::skip]
+pub mod double_integrator;
+#[rustfmt::skip]
+pub mod mass_spring;
+#[rustfmt::skip]
+pub mod rate_limited;
+#[rustfmt::skip]
+pub mod unicycle;

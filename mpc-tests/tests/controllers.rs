@@ -1,0 +1,434 @@
+//! The generated controllers of `generated/` against the witness: each instance's parsed
+//! equations against a hand-written model, then its `solve` against the uncondensed Clarabel
+//! solve of the same step on random (state, reference, parameter, previous input and
+//! previous moves) cases, with the share of cases where bounds are active reported.
+
+use std::cell::RefCell;
+
+use mpc_generated::double_integrator::*;
+use mpc_generated::mass_spring::*;
+use mpc_generated::rate_limited::*;
+use mpc_generated::unicycle::*;
+use mpc_runtime::mpc::{Model, SolveError};
+use mpc_runtime::reference::mpc::{StepData, solve as witness};
+use mpc_runtime::reference::qp::ReferenceStatus;
+use proptest::prelude::*;
+use proptest::test_runner::TestRunner;
+
+use crate::config;
+
+/// One random step.
+#[derive(Clone, Debug)]
+pub(crate) struct Case {
+    pub(crate) state: Vec<f64>,
+    pub(crate) track: Vec<Vec<f64>>,
+    pub(crate) input_reference: Vec<f64>,
+    pub(crate) previous_input: Vec<f64>,
+    pub(crate) params: Vec<f64>,
+    pub(crate) previous_moves: Vec<Vec<f64>>,
+}
+
+impl Case {
+    fn data(&self) -> StepData {
+        StepData {
+            state: self.state.clone(),
+            track: self.track.clone(),
+            input_reference: self.input_reference.clone(),
+            previous_input: self.previous_input.clone(),
+            params: self.params.clone(),
+            previous_moves: self.previous_moves.clone(),
+        }
+    }
+}
+
+pub(crate) fn arr<const N: usize>(v: &[f64]) -> [f64; N] {
+    std::array::from_fn(|i| v[i])
+}
+
+pub(crate) fn window<const R: usize, const P: usize>(rows: &[Vec<f64>]) -> [[f64; R]; P] {
+    std::array::from_fn(|k| arr(&rows[k]))
+}
+
+/// A uniform vector in the box `[lo_i, hi_i]`.
+pub(crate) fn in_box(lo: Vec<f64>, hi: Vec<f64>) -> impl Strategy<Value = Vec<f64>> {
+    lo.into_iter()
+        .zip(hi)
+        .map(|(l, h)| l..=h)
+        .collect::<Vec<_>>()
+}
+
+/// `rows` reference rows: a random target, plus a little per-stage noise.
+pub(crate) fn reference_rows(
+    rows: usize,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+) -> impl Strategy<Value = Vec<Vec<f64>>> {
+    let n = lo.len();
+    (
+        in_box(lo, hi),
+        prop::collection::vec(prop::collection::vec(-0.05..0.05f64, n), rows),
+    )
+        .prop_map(|(target, noise)| {
+            noise
+                .iter()
+                .map(|d| target.iter().zip(d).map(|(t, e)| t + e).collect())
+                .collect()
+        })
+}
+
+/// What a comparison found.
+#[derive(Default)]
+pub(crate) struct Tally {
+    pub(crate) cases: usize,
+    pub(crate) input_active: usize,
+    pub(crate) none_active: usize,
+    pub(crate) rate_active: usize,
+    pub(crate) soft_active: usize,
+    pub(crate) worst: f64,
+}
+
+/// Runs `cases` random steps through `solve` (the generated controller, which answers the
+/// decision vector: moves then slacks) and the witness; asserts agreement to 1e-6 relative
+/// to `max(1, |z|)` and returns the tally.
+pub(crate) fn agree<M: Model>(
+    cases: u32,
+    strategy: impl Strategy<Value = Case>,
+    solve: &mut dyn FnMut(&Case) -> Result<Vec<f64>, SolveError>,
+) -> Tally {
+    let tally = RefCell::new(Tally::default());
+    let solve = RefCell::new(solve);
+    let mut runner = TestRunner::new(config::cases(cases));
+    let result = runner.run(&strategy, |case| {
+        let w = witness::<M>(&case.data());
+        prop_assert_eq!(&w.status, &ReferenceStatus::Solved);
+        let z = (solve.borrow_mut())(&case).map_err(|e| TestCaseError::fail(format!("{e}")))?;
+        let scale = w.z.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+        let gap = z
+            .iter()
+            .zip(&w.z)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()))
+            / scale;
+        prop_assert!(
+            gap <= 1e-6,
+            "gap {gap:e}\n generated {z:?}\n witness   {:?}",
+            w.z
+        );
+        let mut t = tally.borrow_mut();
+        t.cases += 1;
+        t.input_active += usize::from(w.active.input > 0);
+        t.rate_active += usize::from(w.active.rate > 0);
+        t.soft_active += usize::from(w.active.soft > 0);
+        t.none_active += usize::from(w.active.input + w.active.rate + w.active.soft == 0);
+        t.worst = t.worst.max(gap);
+        Ok(())
+    });
+    if let Err(e) = result {
+        panic!("{}: {e}", M::DESCRIPTION.name);
+    }
+    let t = tally.into_inner();
+    eprintln!(
+        "{}: {} cases, input bounds active in {}, increment bounds in {}, soft bounds in {}, none in {}; worst gap {:.1e}",
+        M::DESCRIPTION.name,
+        t.cases,
+        t.input_active,
+        t.rate_active,
+        t.soft_active,
+        t.none_active,
+        t.worst
+    );
+    t
+}
+
+/// The decision vector of a step: the moves, then the slacks.
+pub(crate) fn decision<const NU: usize>(moves: &[[f64; NU]], slacks: &[f64]) -> Vec<f64> {
+    moves.iter().flatten().chain(slacks).copied().collect()
+}
+
+// --- Hand-written models -------------------------------------------------------------
+
+fn double_integrator(x: &[f64; 2], a: f64) -> [f64; 2] {
+    let dt = 0.1;
+    [x[0] + dt * x[1] + 0.5 * dt * dt * a, x[1] + dt * a]
+}
+
+fn mass_spring(x: &[f64; 2], f: f64) -> [f64; 2] {
+    let (m, k, c, h) = (1.0, 2.0, 0.4, 0.025);
+    let mut x = *x;
+    for _ in 0..2 {
+        let d = [x[1], (f - k * x[0] - c * x[1]) / m];
+        x = [x[0] + h * d[0], x[1] + h * d[1]];
+    }
+    x
+}
+
+fn unicycle_rhs(x: &[f64; 3], u: &[f64; 2]) -> [f64; 3] {
+    [u[0] * x[2].cos(), u[0] * x[2].sin(), u[1]]
+}
+
+fn unicycle(x: &[f64; 3], u: &[f64; 2]) -> [f64; 3] {
+    let h = 0.05;
+    let mut x = *x;
+    for _ in 0..2 {
+        let add = |a: &[f64; 3], k: &[f64; 3], c: f64| -> [f64; 3] {
+            std::array::from_fn(|i| a[i] + c * k[i])
+        };
+        let k1 = unicycle_rhs(&x, u);
+        let k2 = unicycle_rhs(&add(&x, &k1, h / 2.0), u);
+        let k3 = unicycle_rhs(&add(&x, &k2, h / 2.0), u);
+        let k4 = unicycle_rhs(&add(&x, &k3, h), u);
+        x = std::array::from_fn(|i| x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
+    }
+    x
+}
+
+fn rate_limited(x: &[f64; 2], q: &[f64; 2]) -> [f64; 2] {
+    let dt = 0.1;
+    [
+        x[0] + dt * (-0.5 * x[0] + 0.2 * x[1] + q[0]),
+        x[1] + dt * (0.3 * x[0] - 0.4 * x[1] + q[1]),
+    ]
+}
+
+fn close(a: &[f64], b: &[f64]) -> bool {
+    a.iter()
+        .zip(b)
+        .all(|(x, y)| (x - y).abs() <= 1e-12 * y.abs().max(1.0))
+}
+
+proptest! {
+    #![proptest_config(config::cases(300))]
+
+    /// Each instance's parsed equations equal its hand-written model on random points.
+    #[test]
+    fn parsed_models_match_the_hand_written_ones(
+        x in prop::array::uniform3(-3.0..3.0f64),
+        u in prop::array::uniform2(-2.0..2.0f64),
+    ) {
+        let x2 = [x[0], x[1]];
+        prop_assert!(close(&DoubleIntegrator::step(&x2, &[u[0]], &[]), &double_integrator(&x2, u[0])));
+        prop_assert!(close(&MassSpring::step(&x2, &[u[0]], &[1.0, 1.0]), &mass_spring(&x2, u[0])));
+        prop_assert!(close(&MassSpring::outputs(&x2, &[1.0, 1.0]), &[2.0 * x[0]]));
+        prop_assert!(close(&Unicycle::step(&x, &u, &[]), &unicycle(&x, &u)));
+        let (px, py) = (x[0] + 0.2 * x[2].cos(), x[1] + 0.2 * x[2].sin());
+        prop_assert!(close(&Unicycle::outputs(&x, &[]), &[px, py]));
+        prop_assert!(close(&RateLimited::step(&x2, &u, &[0.1]), &rate_limited(&x2, &u)));
+    }
+}
+
+#[test]
+fn double_integrator_agrees_with_the_witness() {
+    let mut c = DoubleIntegrator::new();
+    let strategy = (
+        in_box(vec![-1.0, -0.5], vec![1.0, 0.5]),
+        reference_rows(20, vec![-1.0, -0.2], vec![1.0, 0.2]),
+        -0.3..0.3f64,
+        prop::collection::vec(-1.0..1.0f64, 4),
+    )
+        .prop_map(|(state, track, uref, moves)| Case {
+            state,
+            track,
+            input_reference: vec![uref],
+            previous_input: vec![0.0],
+            params: vec![],
+            previous_moves: moves.into_iter().map(|m| vec![m]).collect(),
+        });
+    let t = agree::<DoubleIntegrator>(200, strategy, &mut |case| {
+        c.set_moves(
+            &case
+                .previous_moves
+                .iter()
+                .map(|m| DoubleIntegratorInput::from_array(arr(m)))
+                .collect::<Vec<_>>()
+                .try_into()
+                .unwrap(),
+        );
+        let reference = DoubleIntegratorReference {
+            track: window(&case.track),
+            input: DoubleIntegratorInput::from_array(arr(&case.input_reference)),
+            previous_input: DoubleIntegratorInput::from_array(arr(&case.previous_input)),
+        };
+        let step = c.solve(
+            &DoubleIntegratorState::from_array(arr(&case.state)),
+            &reference,
+            &DoubleIntegratorParams::default(),
+        )?;
+        Ok(decision(&step.moves.map(|m| m.to_array()), &step.slacks))
+    });
+    assert!(
+        t.input_active * 4 >= t.cases,
+        "input bounds active in too few cases"
+    );
+    assert!(
+        t.none_active * 20 >= t.cases,
+        "too few cases without an active bound"
+    );
+}
+
+#[test]
+fn mass_spring_agrees_with_the_witness() {
+    let mut c = MassSpring::new();
+    let strategy = (
+        in_box(vec![-1.0, -1.0], vec![1.0, 1.0]),
+        reference_rows(15, vec![-1.0], vec![1.0]),
+        in_box(vec![0.5, 0.2], vec![3.0, 1.5]),
+        -1.0..1.0f64,
+        prop::collection::vec(-1.0..1.0f64, 3),
+    )
+        .prop_map(|(state, track, params, uprev, moves)| Case {
+            state,
+            track,
+            input_reference: vec![0.0],
+            previous_input: vec![uprev * params[0]],
+            previous_moves: moves.into_iter().map(|m| vec![m * params[0]]).collect(),
+            params,
+        });
+    let t = agree::<MassSpring>(200, strategy, &mut |case| {
+        c.set_moves(&std::array::from_fn(|j| {
+            MassSpringInput::from_array(arr(&case.previous_moves[j]))
+        }));
+        let reference = MassSpringReference {
+            track: window(&case.track),
+            input: MassSpringInput::from_array(arr(&case.input_reference)),
+            previous_input: MassSpringInput::from_array(arr(&case.previous_input)),
+        };
+        let step = c.solve(
+            &MassSpringState::from_array(arr(&case.state)),
+            &reference,
+            &MassSpringParams::from_scalars(arr(&case.params)),
+        )?;
+        Ok(decision(&step.moves.map(|m| m.to_array()), &step.slacks))
+    });
+    assert!(
+        t.soft_active * 4 >= t.cases,
+        "soft bounds active in too few cases"
+    );
+    assert!(
+        t.input_active * 4 >= t.cases,
+        "input bounds active in too few cases"
+    );
+    assert!(
+        t.none_active * 20 >= t.cases,
+        "too few cases without an active bound"
+    );
+}
+
+/// A unicycle near the origin and a reference moving along a line at a random speed.
+fn unicycle_cases() -> impl Strategy<Value = Case> {
+    (
+        in_box(vec![-0.3, -0.3, -0.5], vec![0.3, 0.3, 0.5]),
+        (0.05..0.9f64, -0.6..0.6f64, -0.3..0.3f64),
+        in_box(vec![0.0, -0.5], vec![0.5, 0.5]),
+        prop::collection::vec(in_box(vec![0.0, -1.5], vec![1.0, 1.5]), 3),
+    )
+        .prop_map(
+            |(state, (speed, heading, offset), uprev, previous_moves)| Case {
+                state,
+                track: (1..=15)
+                    .map(|k| {
+                        let s = speed * 0.1 * k as f64;
+                        vec![s * heading.cos(), offset + s * heading.sin(), heading]
+                    })
+                    .collect(),
+                input_reference: vec![0.0, 0.0],
+                previous_input: uprev,
+                params: vec![],
+                previous_moves,
+            },
+        )
+}
+
+#[test]
+fn unicycle_agrees_with_the_witness() {
+    let mut c = Unicycle::new();
+    let t = agree::<Unicycle>(200, unicycle_cases(), &mut |case| {
+        c.set_moves(&std::array::from_fn(|j| {
+            UnicycleInput::from_array(arr(&case.previous_moves[j]))
+        }));
+        let reference = UnicycleReference {
+            track: window(&case.track),
+            input: UnicycleInput::from_array(arr(&case.input_reference)),
+            previous_input: UnicycleInput::from_array(arr(&case.previous_input)),
+        };
+        let step = c.solve(
+            &UnicycleState::from_array(arr(&case.state)),
+            &reference,
+            &UnicycleParams::default(),
+        )?;
+        Ok(decision(&step.moves.map(|m| m.to_array()), &step.slacks))
+    });
+    assert!(
+        t.input_active * 4 >= t.cases,
+        "input bounds active in too few cases"
+    );
+    assert!(
+        t.none_active * 20 >= t.cases,
+        "too few cases without an active bound"
+    );
+}
+
+#[test]
+fn rate_limited_agrees_with_the_witness() {
+    let mut c = RateLimited::new();
+    let strategy = (
+        in_box(vec![1.0, 1.0], vec![2.0, 2.0]),
+        reference_rows(12, vec![1.0, 1.0], vec![2.0, 2.0]),
+        0.05..2.0f64,
+        in_box(vec![0.0, 0.0], vec![2.0, 2.0]),
+        prop::collection::vec(in_box(vec![0.0, 0.0], vec![2.0, 2.0]), 4),
+    )
+        .prop_map(|(state, track, dq, uprev, previous_moves)| Case {
+            state,
+            track,
+            input_reference: vec![0.0, 0.0],
+            previous_input: uprev,
+            params: vec![dq],
+            previous_moves,
+        });
+    let t = agree::<RateLimited>(200, strategy, &mut |case| {
+        c.set_moves(&std::array::from_fn(|j| {
+            RateLimitedInput::from_array(arr(&case.previous_moves[j]))
+        }));
+        let reference = RateLimitedReference {
+            track: window(&case.track),
+            input: RateLimitedInput::from_array(arr(&case.input_reference)),
+            previous_input: RateLimitedInput::from_array(arr(&case.previous_input)),
+        };
+        let step = c.solve(
+            &RateLimitedState::from_array(arr(&case.state)),
+            &reference,
+            &RateLimitedParams::from_scalars(arr(&case.params)),
+        )?;
+        Ok(decision(&step.moves.map(|m| m.to_array()), &step.slacks))
+    });
+    assert!(
+        t.rate_active * 2 >= t.cases,
+        "increment bounds active in too few cases"
+    );
+    assert!(
+        t.none_active * 20 >= t.cases,
+        "too few cases without an active bound"
+    );
+}
+
+proptest! {
+    #![proptest_config(config::cases(200))]
+
+    /// The unrolled and the looped condensing build the same QP and the same answer.
+    #[test]
+    fn looped_and_unrolled_agree(case in unicycle_cases()) {
+        let (mut a, mut b) = (Unicycle::new(), UnicycleLooped::new());
+        prop_assert!(Unicycle::UNROLLED && !UnicycleLooped::UNROLLED);
+        let moves: [[f64; 2]; 3] = std::array::from_fn(|j| arr(&case.previous_moves[j]));
+        a.set_moves(&moves.map(UnicycleInput::from_array));
+        b.set_moves(&moves.map(UnicycleLoopedInput::from_array));
+        let x = arr(&case.state);
+        let sa = a.solve(&UnicycleState::from_array(x), &UnicycleReference { track: window(&case.track), ..Default::default() }, &Default::default()).unwrap();
+        let sb = b.solve(&UnicycleLoopedState::from_array(x), &UnicycleLoopedReference { track: window(&case.track), ..Default::default() }, &Default::default()).unwrap();
+        let (qa, qb) = (a.qp(), b.qp());
+        let gap = |x: &[f64], y: &[f64]| x.iter().zip(y).fold(0.0f64, |m, (p, q)| m.max((p - q).abs() / q.abs().max(1.0)));
+        prop_assert!(gap(qa.h.as_flattened(), qb.h.as_flattened()) <= 1e-12);
+        prop_assert!(gap(&qa.g, &qb.g) <= 1e-12);
+        let (za, zb) = (decision(&sa.moves.map(|m| m.to_array()), &sa.slacks), decision(&sb.moves.map(|m| m.to_array()), &sb.slacks));
+        prop_assert!(gap(&za, &zb) <= 1e-12, "{za:?} vs {zb:?}");
+    }
+}
