@@ -12,6 +12,8 @@
 
 // The expansions are prettyplease's formatting, which the staleness test compares.
 #[rustfmt::skip]
+pub mod asr_tracker;
+#[rustfmt::skip]
 pub mod double_integrator;
 #[rustfmt::skip]
 pub mod mass_spring;

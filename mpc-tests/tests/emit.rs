@@ -4,10 +4,10 @@
 use mpc_runtime::{Dual, Scalar};
 use proptest::prelude::*;
 
+use crate::config;
 use crate::model::{asr_rhs, asr_rk4};
-use crate::{config, specs};
 
-specs::with_tracker!(mpc_macros::mpc);
+use mpc_generated::asr_tracker::*;
 
 mpc_macros::mpc! {
     /// A double integrator, as README declares it: no run-time parameter.

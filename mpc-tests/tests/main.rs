@@ -7,6 +7,5 @@ mod generated;
 mod model;
 mod parse;
 mod qp;
-mod specs;
 mod symbolic;
 mod ui;

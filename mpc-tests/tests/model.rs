@@ -5,10 +5,30 @@ use mpc_codegen::model::{Bound, Discretization, Limit, Mode, Model, Quantity};
 use mpc_codegen::parse::Spec;
 use proptest::prelude::*;
 
-use crate::{config, specs};
+use crate::config;
 
-/// The shared tracker specification, as text.
-const TRACKER: &str = specs::with_tracker!(stringify);
+/// The shared tracker specification (`generated/specs/asr_tracker.rs`), as text with one
+/// space between tokens.
+fn tracker() -> String {
+    let tokens = mpc_regenerate::spec_tokens("asr_tracker").expect("the tracker spec");
+    spaced(&tokens.to_string())
+}
+
+/// One space between tokens and around every delimiter and separator, so that text patterns
+/// match the tokens' printed form.
+fn spaced(text: &str) -> String {
+    let mut out = String::new();
+    for c in text.chars() {
+        if "{}()[],;".contains(c) {
+            out.push(' ');
+            out.push(c);
+            out.push(' ');
+        } else {
+            out.push(c);
+        }
+    }
+    out.split_whitespace().collect::<Vec<_>>().join(" ")
+}
 
 fn model(text: &str) -> syn::Result<Model> {
     Model::new(syn::parse_str::<Spec>(text)?)
@@ -48,7 +68,7 @@ pub(crate) fn asr_rk4(x: &[f64; 5], f: &[f64; 4], dt: f64, substeps: usize) -> [
 
 #[test]
 fn tracker_model_is_resolved() {
-    let m = model(TRACKER).expect("valid");
+    let m = model(&tracker()).expect("valid");
     assert_eq!((m.states.len(), m.inputs.len()), (5, 4));
     assert_eq!((m.prediction, m.control), (20, 2));
     assert_eq!(
@@ -59,7 +79,7 @@ fn tracker_model_is_resolved() {
         }
     );
     assert_eq!(m.mode, Mode::Rti);
-    let sqp = model(&TRACKER.replace("solver rti", "solver sqp(max_iter = 10, tol = 1e-6)"));
+    let sqp = model(&tracker().replace("solver rti", "solver sqp(max_iter = 10, tol = 1e-6)"));
     assert_eq!(
         sqp.unwrap().mode,
         Mode::Sqp {
@@ -113,7 +133,7 @@ proptest! {
         x in prop::array::uniform5(-1.5..1.5f64),
         f in prop::array::uniform4(-3.0..3.0f64),
     ) {
-        let lowered = model(TRACKER).unwrap().lower();
+        let lowered = model(&tracker()).unwrap().lower();
         let point: Vec<f64> = x.iter().chain(&f).copied().chain([0.8]).collect();
         let rhs = lowered.graph.eval(&point, &lowered.rhs);
         let next = lowered.graph.eval(&point, &lowered.next);
@@ -193,10 +213,11 @@ fn mistakes_are_reported_with_our_messages() {
         "unknown solver `fast`",
     ];
     // One space between tokens, so the patterns above match however stringify! broke lines.
-    let base: String = TRACKER.split_whitespace().collect::<Vec<_>>().join(" ");
+    let base = tracker();
     for ((what, from, to), message) in cases.iter().zip(messages) {
-        assert!(base.contains(from), "{what}: the base spec lacks `{from}`");
-        let text = base.replacen(from, to, 1);
+        let (from, to) = (spaced(from), spaced(to));
+        assert!(base.contains(&from), "{what}: the base spec lacks `{from}`");
+        let text = base.replacen(&from, &to, 1);
         let err = model(&text).expect_err(what);
         let all: Vec<String> = err.into_iter().map(|e| e.to_string()).collect();
         assert!(
@@ -204,9 +225,9 @@ fn mistakes_are_reported_with_our_messages() {
             "{what}: got {all:?}, expected `{message}`"
         );
     }
-    let text =
-        base.replacen("theta = r,", "theta = rr,", 1)
-            .replacen("diag(100, 100, 10)", "diag(1)", 1);
+    let text = base
+        .replacen(&spaced("theta = r,"), &spaced("theta = rr,"), 1)
+        .replacen(&spaced("diag(100, 100, 10)"), &spaced("diag(1)"), 1);
     let count = model(&text).expect_err("two mistakes").into_iter().count();
     assert_eq!(count, 2, "both mistakes reported together");
 }

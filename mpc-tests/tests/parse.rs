@@ -5,14 +5,12 @@ use mpc_codegen::parse::{BinOp, Expr, Operand, Section, Spec, Weights};
 use proc_macro2::TokenStream;
 use quote::quote;
 
-use crate::specs;
-
 fn parse(tokens: TokenStream) -> syn::Result<Spec> {
     syn::parse2(tokens)
 }
 
 fn tracker() -> TokenStream {
-    specs::with_tracker!(quote)
+    mpc_regenerate::spec_tokens("asr_tracker").expect("the tracker spec")
 }
 
 #[test]

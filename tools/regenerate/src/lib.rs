@@ -3,8 +3,8 @@
 //! a specification becomes, and the `generated` crate compiles that very code.
 //!
 //! A spec file holds one `mpc_macros::mpc! { ... }` invocation. An instance may also get
-//! variants, the same specification under another name with one more section (the looped
-//! form of an unrolled instance, for the test that both forms agree).
+//! variants, the same specification under another name with one more section (the other
+//! form of the condensing, for the test that both forms agree).
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -13,7 +13,10 @@ use mpc_codegen::parse::{Section, Spec};
 use proc_macro2::TokenStream;
 
 /// Variants: (spec file stem, controller name, the section added).
-pub const VARIANTS: &[(&str, &str, &str)] = &[("unicycle", "UnicycleLooped", "unroll never;")];
+pub const VARIANTS: &[(&str, &str, &str)] = &[
+    ("unicycle", "UnicycleLooped", "unroll never;"),
+    ("asr_tracker", "AsrTrackerUnrolled", "unroll always;"),
+];
 
 /// The `generated` crate's directory.
 pub fn generated_dir() -> PathBuf {
@@ -43,7 +46,7 @@ pub struct Expansion {
 }
 
 /// The `mpc!` invocation's tokens in a spec file.
-fn invocation(source: &str) -> Result<TokenStream, String> {
+pub fn invocation(source: &str) -> Result<TokenStream, String> {
     let file = syn::parse_file(source).map_err(|e| format!("not Rust: {e}"))?;
     file.items
         .into_iter()
@@ -83,12 +86,10 @@ pub fn expansion(path: &Path) -> Result<Expansion, String> {
             variant.name = syn::Ident::new(name, variant.name.span());
             let extra: Spec = syn::parse_str(&format!("controller X {{ {section} }}"))
                 .map_err(|e| e.to_string())?;
-            variant.sections.extend(
-                extra
-                    .sections
-                    .into_iter()
-                    .filter(|s| matches!(s, Section::Unroll(..))),
-            );
+            variant
+                .sections
+                .retain(|s| !matches!(s, Section::Unroll(..)));
+            variant.sections.extend(extra.sections);
             specs.push(variant);
         }
     }
@@ -111,6 +112,12 @@ pub fn expansion(path: &Path) -> Result<Expansion, String> {
         expand_time,
         lines,
     })
+}
+
+/// The `mpc!` tokens of spec file `generated/specs/{module}.rs`.
+pub fn spec_tokens(module: &str) -> Result<TokenStream, String> {
+    let path = generated_dir().join("specs").join(format!("{module}.rs"));
+    invocation(&std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?)
 }
 
 /// Where the expansion of `module` is committed.
