@@ -6232,6 +6232,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
         })
     }
 }
+
 /// Tracker of the amphibious spherical robot.
 ///
 ///The controller's workspace: its QP (88 variables, 82 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`AsrTrackerUnrolled::solve`] allocates nothing.

@@ -3396,6 +3396,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
         })
     }
 }
+
 /// A unicycle steered by its speed and turn rate.
 ///
 ///The controller's workspace: its QP (6 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`UnicycleLooped::solve`] allocates nothing.

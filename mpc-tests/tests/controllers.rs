@@ -410,6 +410,13 @@ fn rate_limited_agrees_with_the_witness() {
     );
 }
 
+/// The largest gap between two vectors, relative to `max(1, |y_i|)`.
+pub(crate) fn relative_gap(x: &[f64], y: &[f64]) -> f64 {
+    x.iter()
+        .zip(y)
+        .fold(0.0f64, |m, (p, q)| m.max((p - q).abs() / q.abs().max(1.0)))
+}
+
 proptest! {
     #![proptest_config(config::cases(200))]
 
@@ -425,7 +432,7 @@ proptest! {
         let sa = a.solve(&UnicycleState::from_array(x), &UnicycleReference { track: window(&case.track), ..Default::default() }, &Default::default()).unwrap();
         let sb = b.solve(&UnicycleLoopedState::from_array(x), &UnicycleLoopedReference { track: window(&case.track), ..Default::default() }, &Default::default()).unwrap();
         let (qa, qb) = (a.qp(), b.qp());
-        let gap = |x: &[f64], y: &[f64]| x.iter().zip(y).fold(0.0f64, |m, (p, q)| m.max((p - q).abs() / q.abs().max(1.0)));
+        let gap = relative_gap;
         prop_assert!(gap(qa.h.as_flattened(), qb.h.as_flattened()) <= 1e-12);
         prop_assert!(gap(&qa.g, &qb.g) <= 1e-12);
         let (za, zb) = (decision(&sa.moves.map(|m| m.to_array()), &sa.slacks), decision(&sb.moves.map(|m| m.to_array()), &sb.slacks));

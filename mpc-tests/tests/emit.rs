@@ -102,14 +102,10 @@ proptest! {
     }
 }
 
-/// The ASR tracker sketch (looped condensing, soft state bounds with a run-time limit,
-/// increment bounds) solves steps along a drifting path as the witness does.
-#[test]
-fn asr_tracker_agrees_with_the_witness() {
-    use crate::controllers::{Case, agree, arr, decision, in_box, window};
-    let mut c = AsrTracker::new();
-    const { assert!(!AsrTracker::UNROLLED) };
-    let strategy = (
+/// Random ASR tracker steps: a robot near the origin, a reference moving along a line.
+fn asr_cases() -> impl Strategy<Value = crate::controllers::Case> {
+    use crate::controllers::{Case, in_box};
+    (
         in_box(
             vec![-0.2, -0.2, -0.3, 0.0, -0.5],
             vec![0.2, 0.2, 0.3, 0.6, 0.5],
@@ -130,8 +126,17 @@ fn asr_tracker_agrees_with_the_witness() {
             previous_input: previous_moves[0].clone(),
             params: vec![u_max],
             previous_moves,
-        });
-    let t = agree::<AsrTracker>(40, strategy, &mut |case| {
+        })
+}
+
+/// The ASR tracker sketch (looped condensing, soft state bounds with a run-time limit,
+/// increment bounds) solves steps as the witness does.
+#[test]
+fn asr_tracker_agrees_with_the_witness() {
+    use crate::controllers::{agree, arr, decision, window};
+    let mut c = Box::new(AsrTracker::new());
+    const { assert!(!AsrTracker::UNROLLED) };
+    let t = agree::<AsrTracker>(40, asr_cases(), &mut |case| {
         c.set_moves(&std::array::from_fn(|j| {
             AsrTrackerInput::from_array(arr(&case.previous_moves[j]))
         }));
@@ -148,4 +153,38 @@ fn asr_tracker_agrees_with_the_witness() {
         Ok(decision(&step.moves.map(|m| m.to_array()), &step.slacks))
     });
     assert!(t.soft_active > 0 && t.rate_active > 0);
+}
+
+proptest! {
+    #![proptest_config(config::cases(100))]
+
+    /// On the largest instance, the looped and the unrolled condensing build the same QP
+    /// and give the same answer, to 1e-12.
+    #[test]
+    fn asr_tracker_looped_and_unrolled_agree(case in asr_cases()) {
+        use crate::controllers::{arr, decision, relative_gap, window};
+        let (mut a, mut b) = (Box::new(AsrTracker::new()), Box::new(AsrTrackerUnrolled::new()));
+        let moves: [[f64; 4]; 2] = std::array::from_fn(|j| arr(&case.previous_moves[j]));
+        a.set_moves(&moves.map(AsrTrackerInput::from_array));
+        b.set_moves(&moves.map(AsrTrackerUnrolledInput::from_array));
+        let (x, u0) = (arr(&case.state), arr(&case.previous_input));
+        let sa = a.solve(
+            &AsrTrackerState::from_array(x),
+            &AsrTrackerReference { track: window(&case.track), input: Default::default(), previous_input: AsrTrackerInput::from_array(u0) },
+            &AsrTrackerParams::from_scalars(arr(&case.params)),
+        ).unwrap();
+        let sb = b.solve(
+            &AsrTrackerUnrolledState::from_array(x),
+            &AsrTrackerUnrolledReference { track: window(&case.track), input: Default::default(), previous_input: AsrTrackerUnrolledInput::from_array(u0) },
+            &AsrTrackerUnrolledParams::from_scalars(arr(&case.params)),
+        ).unwrap();
+        let (qa, qb) = (a.qp(), b.qp());
+        prop_assert!(relative_gap(qa.h.as_flattened(), qb.h.as_flattened()) <= 1e-12);
+        prop_assert!(relative_gap(&qa.g, &qb.g) <= 1e-12);
+        prop_assert!(relative_gap(qa.a.as_flattened(), qb.a.as_flattened()) <= 1e-12);
+        prop_assert!(relative_gap(&qa.uba, &qb.uba) <= 1e-12);
+        let za = decision(&sa.moves.map(|m| m.to_array()), &sa.slacks);
+        let zb = decision(&sb.moves.map(|m| m.to_array()), &sb.slacks);
+        prop_assert!(relative_gap(&za, &zb) <= 1e-12, "{za:?} vs {zb:?}");
+    }
 }

@@ -1,29 +1,97 @@
 //! `cargo run -p mpc-regenerate`: rewrites every expansion under `generated/src` and prints
-//! what each cost (expansion time, lines).
+//! what each controller cost to generate (expansion time, emitted lines).
+//!
+//! `cargo run --release -p mpc-regenerate -- --compile-times` also compiles each controller
+//! alone, in release, in a scratch crate under `target/generation-cost` (its dependencies
+//! built first), and prints the time of that compilation.
+
+use std::path::Path;
+use std::process::Command;
+use std::time::Instant;
+
+/// Compiles `code` alone as a release library and returns the seconds it took.
+fn compile_time(root: &Path, name: &str, code: &str) -> Result<f64, String> {
+    let dir = root.join(name.to_lowercase());
+    std::fs::create_dir_all(dir.join("src")).map_err(|e| e.to_string())?;
+    let runtime = mpc_regenerate::generated_dir().join("../mpc-runtime");
+    let runtime = runtime.canonicalize().map_err(|e| e.to_string())?;
+    let manifest = format!(
+        "[package]\nname = \"cost-{}\"\nversion = \"0.0.0\"\nedition = \"2024\"\n\n[dependencies]\n\
+         mpc-runtime = {{ path = {:?}, default-features = false }}\n\n[workspace]\n",
+        name.to_lowercase(),
+        runtime.display().to_string()
+    );
+    std::fs::write(dir.join("Cargo.toml"), manifest).map_err(|e| e.to_string())?;
+    let build = |lib: &str| -> Result<f64, String> {
+        std::fs::write(dir.join("src/lib.rs"), lib).map_err(|e| e.to_string())?;
+        let start = Instant::now();
+        let status = Command::new(env!("CARGO"))
+            .args(["build", "--release", "--quiet", "--manifest-path"])
+            .arg(dir.join("Cargo.toml"))
+            .env("CARGO_TARGET_DIR", root.join("target"))
+            .status()
+            .map_err(|e| e.to_string())?;
+        if !status.success() {
+            return Err(format!("{name} does not compile"));
+        }
+        Ok(start.elapsed().as_secs_f64())
+    };
+    // Dependencies first, so that the second build compiles the controller alone.
+    build("#![no_std]\n")?;
+    // A generic controller is compiled to machine code only where it is used: use it in f64.
+    let user = format!(
+        "pub fn solve_once(x: &{name}State, r: &{name}Reference, p: &{name}Params) -> Option<f64> {{\n\
+         let mut c = {name}::new();\n    c.solve(x, r, p).ok().map(|s| s.objective)\n}}\n"
+    );
+    build(&format!("#![no_std]\n{code}\n{user}"))
+}
 
 fn main() -> std::process::ExitCode {
+    let compile = std::env::args().any(|a| a == "--compile-times");
+    let root = mpc_regenerate::generated_dir().join("../target/generation-cost");
     let mut failed = false;
-    println!("| instance file | expansion time | emitted lines |");
-    println!("| --- | --- | --- |");
+    println!(
+        "| controller | expansion time | emitted lines |{}",
+        if compile {
+            " compile time (release) |"
+        } else {
+            ""
+        }
+    );
+    println!("| --- | --- | --- |{}", if compile { " --- |" } else { "" });
     for spec in mpc_regenerate::specs() {
-        match mpc_regenerate::expansion(&spec) {
-            Ok(e) => {
-                let path = mpc_regenerate::expansion_path(&e.module);
-                if let Err(err) = std::fs::write(&path, &e.text) {
-                    eprintln!("{}: {err}", path.display());
-                    failed = true;
-                }
-                println!(
-                    "| {} | {:.1} ms | {} |",
-                    e.module,
-                    e.expand_time.as_secs_f64() * 1e3,
-                    e.lines
-                );
-            }
+        let e = match mpc_regenerate::expansion(&spec) {
+            Ok(e) => e,
             Err(err) => {
                 eprintln!("{}: {err}", spec.display());
                 failed = true;
+                continue;
             }
+        };
+        let path = mpc_regenerate::expansion_path(&e.module);
+        if let Err(err) = std::fs::write(&path, &e.text) {
+            eprintln!("{}: {err}", path.display());
+            failed = true;
+        }
+        for c in &e.controllers {
+            let cost = if compile {
+                match compile_time(&root, &c.name, &c.code) {
+                    Ok(s) => format!(" {s:.1} s |"),
+                    Err(err) => {
+                        eprintln!("{err}");
+                        failed = true;
+                        " failed |".to_string()
+                    }
+                }
+            } else {
+                String::new()
+            };
+            println!(
+                "| {} | {:.1} ms | {} |{cost}",
+                c.name,
+                c.expand_time.as_secs_f64() * 1e3,
+                c.lines
+            );
         }
     }
     if failed {

@@ -14,9 +14,15 @@ use crate::condense::{Condenser, Entry, Layout, Running, SoftRow, StageInputs, l
 use crate::model::{Limit, Mode, Model};
 use crate::symbolic::Id;
 
-/// The instance size (condensing operations per solve, estimated) up to which the code is
-/// unrolled unless `unroll` says otherwise.
-pub const UNROLL_THRESHOLD: usize = 40_000;
+/// The instance size up to which the condensing is unrolled unless `unroll` says otherwise;
+/// the size is `Np (ns^2 nuc + nuc^2 observed)`, the multiply-adds of the condensing.
+///
+/// Set from measurements (`cargo bench -p mpc-benches --bench controllers`, and
+/// `cargo run --release -p mpc-regenerate -- --compile-times`): on the unicycle (size 2,430)
+/// unrolling makes a step 10% faster (2.18 us against 2.42 us) for 0.8 s of compile time
+/// against 0.5 s; on the ASR tracker (size 7,840) both forms take 188 us a step (the QP
+/// dominates), and unrolling costs 5.4 s of compile time against 1.1 s.
+pub const UNROLL_THRESHOLD: usize = 5_000;
 
 /// The controller's struct fields and its `impl` blocks.
 pub struct Solver {

@@ -1,0 +1,224 @@
+//! Generated controllers against the generic path (the witness: the same step built
+//! uncondensed from the run-time description and solved by Clarabel), and the two forms of
+//! the condensing code (unrolled, looped) on the largest instance.
+//!
+//! Each group replays `STEPS` consecutive steps of a closed loop (the model as the plant,
+//! the reference moving along a line), so warm starts meet realistic, changing problems.
+
+use std::hint::black_box;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use mpc_generated::asr_tracker::*;
+use mpc_generated::unicycle::*;
+use mpc_runtime::reference::mpc::{StepData, solve as witness};
+
+/// Closed-loop steps replayed per group.
+const STEPS: usize = 500;
+
+/// One recorded step of the ASR tracker.
+#[derive(Clone)]
+struct Recorded<S, R, I> {
+    state: S,
+    reference: R,
+    moves: I,
+    data: StepData,
+}
+
+fn asr_steps() -> Vec<Recorded<AsrTrackerState, AsrTrackerReference, [AsrTrackerInput; 2]>> {
+    let mut c = AsrTracker::new();
+    let params = AsrTrackerParams::from_scalars([1.0]);
+    let mut x = [0.0, 0.1, 0.0, 0.15, 0.0];
+    let mut u_prev = [0.0; 4];
+    let (speed, heading) = (0.3, 0.2f64);
+    (0..STEPS)
+        .map(|t| {
+            let track = std::array::from_fn(|k| {
+                let s = speed * 0.05 * (t + k + 1) as f64;
+                [s * heading.cos(), s * heading.sin(), heading]
+            });
+            let reference = AsrTrackerReference {
+                track,
+                input: Default::default(),
+                previous_input: AsrTrackerInput::from_array(u_prev),
+            };
+            let moves = c.moves();
+            let state = AsrTrackerState::from_array(x);
+            let data = StepData {
+                state: x.to_vec(),
+                track: track.iter().map(|r| r.to_vec()).collect(),
+                input_reference: vec![0.0; 4],
+                previous_input: u_prev.to_vec(),
+                params: vec![1.0],
+                previous_moves: moves.iter().map(|m| m.to_array().to_vec()).collect(),
+            };
+            let step = c
+                .solve(&state, &reference, &params)
+                .expect("the loop solves");
+            u_prev = step.input.to_array();
+            x = AsrTracker::step(&x, &u_prev, &[1.0]);
+            Recorded {
+                state,
+                reference,
+                moves,
+                data,
+            }
+        })
+        .collect()
+}
+
+fn unicycle_steps() -> Vec<Recorded<UnicycleState, UnicycleReference, [UnicycleInput; 3]>> {
+    let mut c = Unicycle::new();
+    let mut x = [0.0, 0.3, 0.0];
+    let mut u_prev = [0.0; 2];
+    (0..STEPS)
+        .map(|t| {
+            let track = std::array::from_fn(|k| {
+                let s = 0.02 * (t + k + 1) as f64;
+                [s, 0.2 * s.sin(), 0.0]
+            });
+            let reference = UnicycleReference {
+                track,
+                input: Default::default(),
+                previous_input: UnicycleInput::from_array(u_prev),
+            };
+            let moves = c.moves();
+            let state = UnicycleState::from_array(x);
+            let data = StepData {
+                state: x.to_vec(),
+                track: track.iter().map(|r| r.to_vec()).collect(),
+                input_reference: vec![0.0; 2],
+                previous_input: u_prev.to_vec(),
+                params: vec![],
+                previous_moves: moves.iter().map(|m| m.to_array().to_vec()).collect(),
+            };
+            let step = c
+                .solve(&state, &reference, &Default::default())
+                .expect("the loop solves");
+            u_prev = step.input.to_array();
+            x = Unicycle::step(&x, &u_prev, &[]);
+            Recorded {
+                state,
+                reference,
+                moves,
+                data,
+            }
+        })
+        .collect()
+}
+
+fn asr_tracker(c: &mut Criterion) {
+    let steps = asr_steps();
+    let params = AsrTrackerParams::from_scalars([1.0]);
+    let mut g = c.benchmark_group("asr_tracker_ltv_step");
+    let mut looped = Box::new(AsrTracker::new());
+    let mut k = 0;
+    g.bench_function("generated_looped", |b| {
+        b.iter(|| {
+            k = (k + 1) % STEPS;
+            let s = &steps[k];
+            looped.set_moves(&s.moves);
+            looped
+                .solve(black_box(&s.state), black_box(&s.reference), &params)
+                .map(|s| s.objective)
+        })
+    });
+    let mut unrolled = Box::new(AsrTrackerUnrolled::new());
+    let u_params = AsrTrackerUnrolledParams::from_scalars([1.0]);
+    let u_steps: Vec<_> = steps
+        .iter()
+        .map(|s| {
+            (
+                AsrTrackerUnrolledState::from_array(s.state.to_array()),
+                AsrTrackerUnrolledReference {
+                    track: s.reference.track,
+                    input: Default::default(),
+                    previous_input: AsrTrackerUnrolledInput::from_array(
+                        s.reference.previous_input.to_array(),
+                    ),
+                },
+                s.moves
+                    .map(|m| AsrTrackerUnrolledInput::from_array(m.to_array())),
+            )
+        })
+        .collect();
+    g.bench_function("generated_unrolled", |b| {
+        b.iter(|| {
+            k = (k + 1) % STEPS;
+            let (x, r, m) = &u_steps[k];
+            unrolled.set_moves(m);
+            unrolled
+                .solve(black_box(x), black_box(r), &u_params)
+                .map(|s| s.objective)
+        })
+    });
+    g.bench_function("generic_clarabel", |b| {
+        b.iter(|| {
+            k = (k + 1) % STEPS;
+            witness::<AsrTracker>(black_box(&steps[k].data)).z[0]
+        })
+    });
+    g.finish();
+}
+
+fn unicycle(c: &mut Criterion) {
+    let steps = unicycle_steps();
+    let mut g = c.benchmark_group("unicycle_ltv_step");
+    let mut ctl = Unicycle::new();
+    let mut k = 0;
+    g.bench_function("generated", |b| {
+        b.iter(|| {
+            k = (k + 1) % STEPS;
+            let s = &steps[k];
+            ctl.set_moves(&s.moves);
+            ctl.solve(
+                black_box(&s.state),
+                black_box(&s.reference),
+                &Default::default(),
+            )
+            .map(|s| s.objective)
+        })
+    });
+    let mut looped = UnicycleLooped::new();
+    let l_steps: Vec<_> = steps
+        .iter()
+        .map(|s| {
+            (
+                UnicycleLoopedState::from_array(s.state.to_array()),
+                UnicycleLoopedReference {
+                    track: s.reference.track,
+                    input: Default::default(),
+                    previous_input: UnicycleLoopedInput::from_array(
+                        s.reference.previous_input.to_array(),
+                    ),
+                },
+                s.moves
+                    .map(|m| UnicycleLoopedInput::from_array(m.to_array())),
+            )
+        })
+        .collect();
+    g.bench_function("generated_looped", |b| {
+        b.iter(|| {
+            k = (k + 1) % STEPS;
+            let (x, r, m) = &l_steps[k];
+            looped.set_moves(m);
+            looped
+                .solve(black_box(x), black_box(r), &Default::default())
+                .map(|s| s.objective)
+        })
+    });
+    g.bench_function("generic_clarabel", |b| {
+        b.iter(|| {
+            k = (k + 1) % STEPS;
+            witness::<Unicycle>(black_box(&steps[k].data)).z[0]
+        })
+    });
+    g.finish();
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default()
+        .measurement_time(std::time::Duration::from_secs(5));
+    targets = asr_tracker, unicycle
+}
+criterion_main!(benches);
