@@ -6203,7 +6203,11 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
         let z = solution.z;
         for j in 0..2usize {
             for i in 0..4usize {
-                self.moves[j][i] = z[j * 4usize + i];
+                let v = j * 4usize + i;
+                self.moves[j][i] = ::mpc_runtime::Real::min(
+                    ::mpc_runtime::Real::max(z[v], self.qp.lb[v]),
+                    self.qp.ub[v],
+                );
             }
         }
         let mut x = x0;
@@ -22133,7 +22137,11 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
         let z = solution.z;
         for j in 0..2usize {
             for i in 0..4usize {
-                self.moves[j][i] = z[j * 4usize + i];
+                let v = j * 4usize + i;
+                self.moves[j][i] = ::mpc_runtime::Real::min(
+                    ::mpc_runtime::Real::max(z[v], self.qp.lb[v]),
+                    self.qp.ub[v],
+                );
             }
         }
         let mut x = x0;

@@ -1259,7 +1259,11 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
         let z = solution.z;
         for j in 0..4usize {
             for i in 0..1usize {
-                self.moves[j][i] = z[j * 1usize + i];
+                let v = j * 1usize + i;
+                self.moves[j][i] = ::mpc_runtime::Real::min(
+                    ::mpc_runtime::Real::max(z[v], self.qp.lb[v]),
+                    self.qp.ub[v],
+                );
             }
         }
         let mut x = x0;

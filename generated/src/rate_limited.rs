@@ -1697,7 +1697,11 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
         let z = solution.z;
         for j in 0..4usize {
             for i in 0..2usize {
-                self.moves[j][i] = z[j * 2usize + i];
+                let v = j * 2usize + i;
+                self.moves[j][i] = ::mpc_runtime::Real::min(
+                    ::mpc_runtime::Real::max(z[v], self.qp.lb[v]),
+                    self.qp.ub[v],
+                );
             }
         }
         let mut x = x0;

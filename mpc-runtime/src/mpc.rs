@@ -66,6 +66,9 @@ pub enum SolveError {
     NotConvex,
     /// The QP data became non-finite (overflow in the condensing).
     QpNonFinite,
+    /// The QP's answer was swamped by rounding: the arguments are scaled far beyond the
+    /// problem's (say a state of 1e300 against unit bounds).
+    Inaccurate,
 }
 
 impl SolveError {
@@ -76,6 +79,7 @@ impl SolveError {
             QpStatus::Infeasible => Some(SolveError::Infeasible),
             QpStatus::NotConvex => Some(SolveError::NotConvex),
             QpStatus::NonFinite => Some(SolveError::QpNonFinite),
+            QpStatus::Inaccurate => Some(SolveError::Inaccurate),
         }
     }
 }
@@ -90,6 +94,12 @@ impl core::fmt::Display for SolveError {
             SolveError::Infeasible => write!(f, "the hard constraints contradict each other"),
             SolveError::NotConvex => write!(f, "the QP Hessian is not positive definite"),
             SolveError::QpNonFinite => write!(f, "the condensed QP is non-finite"),
+            SolveError::Inaccurate => {
+                write!(
+                    f,
+                    "the QP's answer is swamped by rounding (badly scaled arguments)"
+                )
+            }
         }
     }
 }

@@ -1,6 +1,7 @@
 //! The workspace's integration tests, one binary (links dominate CI time).
 
 mod config;
+mod contract;
 mod controllers;
 mod emit;
 mod generated;
@@ -9,3 +10,7 @@ mod parse;
 mod qp;
 mod symbolic;
 mod ui;
+
+/// Every allocation is counted, per thread, for `contract::solves_allocate_nothing`.
+#[global_allocator]
+static ALLOCATOR: contract::Counting = contract::Counting;

@@ -167,7 +167,7 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
                     end_game = true;
                     continue;
                 }
-                return QpStatus::Solved;
+                return self.verified(qp);
             };
             if self.iterations >= max_iter {
                 return QpStatus::MaxIterations;
@@ -459,6 +459,23 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
         if self.q < N && self.direction_only(qp, e.c, e.side) {
             self.add(e, T::ZERO);
         }
+    }
+
+    /// `Solved` if the point holds every constraint, the working set's included, to
+    /// `infeasibility_tol` (rounding of well-scaled data stays far below it), else
+    /// `Inaccurate`.
+    fn verified(&self, qp: &QpProblem<T, N, M>) -> QpStatus {
+        for c in 0..N + M {
+            let (lo, hi) = qp.sides(c);
+            let v = qp.value(c, &self.z);
+            let tol = self.settings.infeasibility_tol;
+            let below = lo - v > tol * T::ONE.max(lo.abs());
+            let above = v - hi > tol * T::ONE.max(hi.abs());
+            if below || above || v.is_nan() {
+                return QpStatus::Inaccurate;
+            }
+        }
+        QpStatus::Solved
     }
 
     /// The most violated constraint outside the working set, and the side it violates.

@@ -159,6 +159,10 @@ pub enum QpStatus {
     NonFinite,
     /// `H` is not (numerically) positive definite: its Cholesky factorisation failed.
     NotConvex,
+    /// The iterations ended, but the point misses a constraint of its own working set by
+    /// more than `infeasibility_tol`: rounding swamped the answer, as it does when the data
+    /// are scaled beyond what `T` resolves (say `|g| ~ 1e300` against unit bounds).
+    Inaccurate,
 }
 
 impl QpStatus {

@@ -807,10 +807,13 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 } else {
                     #rt::mpc::Status::MaxIterations
                 };
+                // Onto the hard bounds, which the QP holds to its tolerance: so that every
+                // input is within them exactly.
                 let z = solution.z;
                 for j in 0..#nc {
                     for i in 0..#nu {
-                        self.moves[j][i] = z[j * #nu + i];
+                        let v = j * #nu + i;
+                        self.moves[j][i] = #real::min(#real::max(z[v], self.qp.lb[v]), self.qp.ub[v]);
                     }
                 }
                 let mut x = x0;

@@ -1,0 +1,275 @@
+//! What every `solve` promises, whatever it is given: no allocation, no panic, a typed error
+//! for an unusable argument or outcome, a finite input within the hard bounds otherwise, and
+//! a controller that a failed call leaves exactly as it was.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+use mpc_generated::asr_tracker::*;
+use mpc_generated::double_integrator::*;
+use mpc_generated::mass_spring::*;
+use mpc_generated::rate_limited::*;
+use mpc_generated::unicycle::*;
+use mpc_runtime::mpc::{Argument, SolveError};
+use proptest::prelude::*;
+
+use crate::config;
+
+thread_local! {
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+/// The system allocator, counting the allocations of each thread.
+pub struct Counting;
+
+// SAFETY: every call is forwarded unchanged to the system allocator; the count is a
+// thread-local `Cell` without a destructor, so touching it cannot allocate or re-enter.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+        // SAFETY: the caller's contract is the system allocator's.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: as above.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+        // SAFETY: as above.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+/// Allocations made by this thread so far.
+fn allocations() -> usize {
+    ALLOCATIONS.with(|c| c.get())
+}
+
+/// Runs `f` and returns how many allocations it made on this thread.
+fn counted(f: impl FnOnce()) -> usize {
+    let before = allocations();
+    f();
+    allocations() - before
+}
+
+#[test]
+fn solves_allocate_nothing() {
+    // Controllers and data are made first; only the solves are counted.
+    let mut di = Box::new(DoubleIntegrator::new());
+    let mut ms = Box::new(MassSpring::new());
+    let mut uni = Box::new(Unicycle::new());
+    let mut rl = Box::new(RateLimited::new());
+    let mut asr = Box::new(AsrTracker::new());
+    let mut asr_unrolled = Box::new(AsrTrackerUnrolled::new());
+    let ms_params = MassSpringParams::from_scalars([1.0, 0.5]);
+    let rl_params = RateLimitedParams::from_scalars([0.2]);
+    let asr_params = AsrTrackerParams::from_scalars([0.8]);
+    let asr_unrolled_params = AsrTrackerUnrolledParams::from_scalars([0.8]);
+    let mut solved = 0;
+    let n = counted(|| {
+        for k in 0..50 {
+            let s = 0.1 * k as f64 - 2.0;
+            solved += usize::from(
+                di.solve(
+                    &DoubleIntegratorState { p: s, v: 0.0 },
+                    &DoubleIntegratorReference::constant([1.0, 0.0]),
+                    &DoubleIntegratorParams::default(),
+                )
+                .is_ok(),
+            );
+            solved += usize::from(
+                ms.solve(
+                    &MassSpringState { x: s, v: 0.1 },
+                    &MassSpringReference::constant([0.8]),
+                    &ms_params,
+                )
+                .is_ok(),
+            );
+            solved += usize::from(
+                uni.solve(
+                    &UnicycleState {
+                        x: s,
+                        y: 0.1,
+                        theta: 0.2,
+                    },
+                    &UnicycleReference::constant([0.5, 0.0, 0.0]),
+                    &UnicycleParams::default(),
+                )
+                .is_ok(),
+            );
+            solved += usize::from(
+                rl.solve(
+                    &RateLimitedState {
+                        h1: 1.0 + 0.01 * s,
+                        h2: 1.5,
+                    },
+                    &RateLimitedReference::constant([2.0, 1.0]),
+                    &rl_params,
+                )
+                .is_ok(),
+            );
+            let x = AsrTrackerState {
+                x: 0.01 * s,
+                y: 0.0,
+                theta: 0.1,
+                u: 0.15,
+                r: 0.0,
+            };
+            solved += usize::from(
+                asr.solve(
+                    &x,
+                    &AsrTrackerReference::constant([0.5, 0.1, 0.0]),
+                    &asr_params,
+                )
+                .is_ok(),
+            );
+            let xu = AsrTrackerUnrolledState::from_array(x.to_array());
+            solved += usize::from(
+                asr_unrolled
+                    .solve(
+                        &xu,
+                        &AsrTrackerUnrolledReference::constant([0.5, 0.1, 0.0]),
+                        &asr_unrolled_params,
+                    )
+                    .is_ok(),
+            );
+        }
+    });
+    assert_eq!(solved, 300, "every solve succeeds");
+    assert_eq!(n, 0, "allocations during 300 solves");
+    // The counter counts: a heap allocation is seen.
+    assert!(counted(|| drop(std::hint::black_box(vec![1u8; 16]))) >= 1);
+}
+
+#[test]
+fn non_finite_arguments_are_errors_that_change_nothing() {
+    let mut c = MassSpring::new();
+    let good_x = MassSpringState { x: 0.3, v: 0.0 };
+    let good_r = MassSpringReference::constant([1.0]);
+    let good_p = MassSpringParams::from_scalars([1.0, 0.5]);
+    c.solve(&good_x, &good_r, &good_p).unwrap();
+    let before = c.clone();
+    let nan = f64::NAN;
+    let mut bad_r = good_r;
+    bad_r.track[7][0] = f64::INFINITY;
+    let mut bad_prev = good_r;
+    bad_prev.previous_input.f = nan;
+    let mut bad_uref = good_r;
+    bad_uref.input.f = f64::NEG_INFINITY;
+    let cases: [(
+        MassSpringState,
+        MassSpringReference,
+        MassSpringParams,
+        Argument,
+    ); 5] = [
+        (
+            MassSpringState { x: nan, v: 0.0 },
+            good_r,
+            good_p,
+            Argument::State,
+        ),
+        (good_x, bad_r, good_p, Argument::Reference),
+        (good_x, bad_uref, good_p, Argument::Reference),
+        (good_x, bad_prev, good_p, Argument::PreviousInput),
+        (
+            good_x,
+            good_r,
+            MassSpringParams::from_scalars([1.0, nan]),
+            Argument::Params,
+        ),
+    ];
+    for (x, r, p, which) in cases {
+        assert_eq!(c.solve(&x, &r, &p), Err(SolveError::NonFinite(which)));
+    }
+    // The next good call answers as the controller before the bad calls does.
+    let mut fresh = before.clone();
+    assert_eq!(
+        c.solve(&good_x, &good_r, &good_p),
+        fresh.solve(&good_x, &good_r, &good_p)
+    );
+}
+
+#[test]
+fn contradictory_hard_bounds_are_infeasible() {
+    // A run-time force limit below zero: lower bound above upper bound.
+    let mut ms = MassSpring::new();
+    let r = MassSpringReference::constant([1.0]);
+    let x = MassSpringState { x: 0.0, v: 0.0 };
+    assert_eq!(
+        ms.solve(&x, &r, &MassSpringParams::from_scalars([-1.0, 0.5])),
+        Err(SolveError::Infeasible)
+    );
+    assert!(
+        ms.solve(&x, &r, &MassSpringParams::from_scalars([1.0, 0.5]))
+            .is_ok()
+    );
+    // Increments that cannot reach the input box from the previous input.
+    let mut rl = RateLimited::new();
+    let x = RateLimitedState { h1: 1.0, h2: 1.0 };
+    let mut r = RateLimitedReference::constant([1.0, 1.0]);
+    r.previous_input = RateLimitedInput { q1: 5.0, q2: 1.0 };
+    let p = RateLimitedParams::from_scalars([0.5]);
+    assert_eq!(rl.solve(&x, &r, &p), Err(SolveError::Infeasible));
+    // A negative increment limit.
+    r.previous_input = RateLimitedInput { q1: 1.0, q2: 1.0 };
+    assert_eq!(
+        rl.solve(&x, &r, &RateLimitedParams::from_scalars([-0.1])),
+        Err(SolveError::Infeasible)
+    );
+    assert!(rl.solve(&x, &r, &p).is_ok());
+}
+
+/// A number from anywhere: ordinary, huge, tiny, zero, infinite or NaN.
+fn wild() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        4 => -3.0..3.0f64,
+        1 => prop::num::f64::ANY,
+        1 => Just(f64::NAN),
+        1 => Just(f64::INFINITY),
+        1 => Just(-1e300),
+        1 => Just(0.0),
+    ]
+}
+
+proptest! {
+    #![proptest_config(config::cases(2000))]
+
+    /// Whatever the arguments, `solve` returns an error or a finite input within the hard
+    /// bounds, and never panics.
+    #[test]
+    fn wild_arguments_never_panic(
+        x in prop::collection::vec(wild(), 3),
+        r in prop::collection::vec(wild(), 3),
+        u in prop::collection::vec(wild(), 3),
+        p in prop::collection::vec(wild(), 2),
+    ) {
+        thread_local! {
+            static CONTROLLERS: std::cell::RefCell<(Unicycle, MassSpring, RateLimited)> =
+                std::cell::RefCell::new((Unicycle::new(), MassSpring::new(), RateLimited::new()));
+        }
+        CONTROLLERS.with(|c| -> Result<(), TestCaseError> {
+            let (uni, ms, rl) = &mut *c.borrow_mut();
+            let mut ur = UnicycleReference::constant([r[0], r[1], r[2]]);
+            ur.previous_input = UnicycleInput { v: u[0], w: u[1] };
+            if let Ok(step) = uni.solve(&UnicycleState { x: x[0], y: x[1], theta: x[2] }, &ur, &Default::default()) {
+                let (v, w) = (step.input.v, step.input.w);
+                prop_assert!((0.0..=1.0).contains(&v) && (-1.5..=1.5).contains(&w), "{v} {w}");
+            }
+            let mut mr = MassSpringReference::constant([r[0]]);
+            mr.previous_input.f = u[2];
+            let mp = MassSpringParams::from_scalars([p[0], p[1]]);
+            if let Ok(step) = ms.solve(&MassSpringState { x: x[0], v: x[1] }, &mr, &mp) {
+                prop_assert!(step.input.f.abs() <= p[0].abs() * (1.0 + 1e-12), "{} vs {}", step.input.f, p[0]);
+            }
+            let mut rr = RateLimitedReference::constant([r[0], r[1]]);
+            rr.previous_input = RateLimitedInput { q1: u[0], q2: u[1] };
+            if let Ok(step) = rl.solve(&RateLimitedState { h1: x[0], h2: x[1] }, &rr, &RateLimitedParams::from_scalars([p[0]])) {
+                for q in [step.input.q1, step.input.q2] {
+                    prop_assert!((0.0..=2.0).contains(&q), "{q}");
+                }
+            }
+            Ok(())
+        })?;
+    }
+}
