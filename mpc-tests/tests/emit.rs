@@ -1,5 +1,6 @@
-//! What `mpc!` emits so far: typed records, dimensions, and the model functions generic over
-//! `Scalar`, checked against the hand-written ASR model.
+//! What `mpc!` emits for the ASR tracker sketch: typed records, dimensions, the model
+//! functions generic over `Scalar` (against the hand-written ASR model), and its `solve`
+//! (against the witness, and in both condensing forms).
 
 use mpc_runtime::{Dual, Scalar};
 use proptest::prelude::*;
@@ -8,31 +9,6 @@ use crate::config;
 use crate::model::{asr_rhs, asr_rk4};
 
 use mpc_generated::asr_tracker::*;
-
-mpc_macros::mpc! {
-    /// A double integrator, as README declares it: no run-time parameter.
-    pub controller Di {
-        states { p, v }
-        inputs { a }
-        dynamics continuous { p = v, v = a }
-        discretize rk4(dt = 0.1, substeps = 2);
-        horizon { prediction = 10, control = 3 }
-        cost { track [p] weight 1.0; input weight 0.1; }
-        constraints { -1 <= a <= 1; }
-        solver qp;
-    }
-}
-
-/// README's example: the exact step of a double integrator.
-#[test]
-fn double_integrator_steps_exactly() {
-    let next = Di::step(&[0.0, 1.0], &[0.5], &[]);
-    // p + v dt + a dt^2 / 2, v + a dt: RK4 is exact on this polynomial flow.
-    assert!((next[0] - (0.1 + 0.5 * 0.01 / 2.0)).abs() < 1e-15);
-    assert!((next[1] - 1.05).abs() < 1e-15);
-    assert_eq!(Di::PARAMS, 0);
-    let _ = DiParams::<f64>::default();
-}
 
 #[test]
 fn records_and_dimensions() {

@@ -17,11 +17,13 @@ use crate::symbolic::Id;
 /// The instance size up to which the condensing is unrolled unless `unroll` says otherwise;
 /// the size is `Np (ns^2 nuc + nuc^2 observed)`, the multiply-adds of the condensing.
 ///
-/// Set from measurements (`cargo bench -p mpc-benches --bench controllers`, and
-/// `cargo run --release -p mpc-regenerate -- --compile-times`): on the unicycle (size 2,430)
-/// unrolling makes a step 10% faster (2.18 us against 2.42 us) for 0.8 s of compile time
-/// against 0.5 s; on the ASR tracker (size 7,840) both forms take 188 us a step (the QP
-/// dominates), and unrolling costs 5.4 s of compile time against 1.1 s.
+/// Set from measurements on the two forms of two instances (`solve_loop` under callgrind,
+/// see `benches/examples/solve_loop.rs`, and `cargo run --release -p mpc-regenerate --
+/// --compile-times`): the unicycle (size 2,430) takes 32,800 instructions a step unrolled
+/// against 36,300 looped (10% fewer) and compiles in 0.8 s against 0.5 s; the ASR tracker
+/// (size 7,840) takes 2.33 million either way (its 88-variable QP dominates) and compiles in
+/// 6.0 s against 1.7 s. Unrolling pays where the condensing is a large part of a step, which
+/// is where the instance is small.
 pub const UNROLL_THRESHOLD: usize = 5_000;
 
 /// The controller's struct fields and its `impl` blocks.

@@ -1,0 +1,112 @@
+//! Runs `count` closed-loop steps of one controller, for instruction counts under valgrind:
+//! `valgrind --tool=callgrind target/release/examples/solve_loop <controller> <count>`, with
+//! `<controller>` one of `unicycle`, `unicycle_looped`, `asr`, `asr_unrolled`. The difference
+//! between two counts divided by the difference in steps is the cost of one step, free of
+//! the machine's timing noise.
+
+use mpc_generated::asr_tracker::*;
+use mpc_generated::unicycle::*;
+
+fn unicycle<C>(
+    count: usize,
+    mut solve: impl FnMut(&mut C, [f64; 3], [[f64; 3]; 15]) -> [f64; 2],
+    c: &mut C,
+) -> f64 {
+    let mut x = [0.0, 0.3, 0.0];
+    let mut sum = 0.0;
+    for t in 0..count {
+        let track = std::array::from_fn(|k| {
+            let s = 0.02 * (t + k + 1) as f64;
+            [s, 0.2 * s.sin(), 0.0]
+        });
+        let u = solve(c, x, track);
+        x = Unicycle::step(&x, &u, &[]);
+        sum += u[0];
+    }
+    sum
+}
+
+fn asr<C>(
+    count: usize,
+    mut solve: impl FnMut(&mut C, [f64; 5], [[f64; 3]; 20]) -> [f64; 4],
+    c: &mut C,
+) -> f64 {
+    let mut x = [0.0, 0.1, 0.0, 0.15, 0.0];
+    let mut sum = 0.0;
+    for t in 0..count {
+        let track = std::array::from_fn(|k| {
+            let s = 0.3 * 0.05 * (t + k + 1) as f64;
+            [s * 0.2f64.cos(), s * 0.2f64.sin(), 0.2]
+        });
+        let u = solve(c, x, track);
+        x = AsrTracker::step(&x, &u, &[1.0]);
+        sum += u[0];
+    }
+    sum
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let which = args.get(1).map_or("unicycle", |s| s.as_str());
+    let count: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(100);
+    let sum = match which {
+        "unicycle" => unicycle(
+            count,
+            |c: &mut Unicycle, x, track| {
+                let r = UnicycleReference {
+                    track,
+                    ..Default::default()
+                };
+                c.solve(&UnicycleState::from_array(x), &r, &Default::default())
+                    .map_or([0.0; 2], |s| s.input.to_array())
+            },
+            &mut Unicycle::new(),
+        ),
+        "unicycle_looped" => unicycle(
+            count,
+            |c: &mut UnicycleLooped, x, track| {
+                let r = UnicycleLoopedReference {
+                    track,
+                    ..Default::default()
+                };
+                c.solve(&UnicycleLoopedState::from_array(x), &r, &Default::default())
+                    .map_or([0.0; 2], |s| s.input.to_array())
+            },
+            &mut UnicycleLooped::new(),
+        ),
+        "asr" => asr(
+            count,
+            |c: &mut AsrTracker, x, track| {
+                let r = AsrTrackerReference {
+                    track,
+                    ..Default::default()
+                };
+                c.solve(
+                    &AsrTrackerState::from_array(x),
+                    &r,
+                    &AsrTrackerParams::from_scalars([1.0]),
+                )
+                .map_or([0.0; 4], |s| s.input.to_array())
+            },
+            &mut *Box::new(AsrTracker::new()),
+        ),
+        "asr_unrolled" => asr(
+            count,
+            |c: &mut AsrTrackerUnrolled, x, track| {
+                let r = AsrTrackerUnrolledReference {
+                    track,
+                    ..Default::default()
+                };
+                c.solve(
+                    &AsrTrackerUnrolledState::from_array(x),
+                    &r,
+                    &AsrTrackerUnrolledParams::from_scalars([1.0]),
+                )
+                .map_or([0.0; 4], |s| s.input.to_array())
+            },
+            &mut *Box::new(AsrTrackerUnrolled::new()),
+        ),
+        other => panic!("unknown controller {other}"),
+    };
+    println!("{which}: {count} steps, sum of first inputs {sum}");
+}
