@@ -6236,6 +6236,67 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
         })
     }
 }
+#[allow(clippy::identity_op)]
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ::mpc_runtime::mpc::Controller<T>
+for AsrTracker<T> {
+    fn solve_flat(
+        &mut self,
+        a: &::mpc_runtime::mpc::Arguments<'_, T>,
+        decision: &mut [T],
+    ) -> Result<::mpc_runtime::mpc::Status, ::mpc_runtime::mpc::SolveError> {
+        let lengths = [
+            (a.state.len(), 5usize),
+            (a.track.len(), 60usize),
+            (a.input_reference.len(), 4usize),
+            (a.previous_input.len(), 4usize),
+            (a.params.len(), 1usize),
+            (decision.len(), 88usize),
+        ];
+        if lengths.iter().any(|(got, want)| got != want) {
+            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+        }
+        let reference = AsrTrackerReference {
+            track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                a.track[k * 3usize + c]
+            })),
+            input: AsrTrackerInput::from_array(
+                ::core::array::from_fn(|i| a.input_reference[i]),
+            ),
+            previous_input: AsrTrackerInput::from_array(
+                ::core::array::from_fn(|i| a.previous_input[i]),
+            ),
+        };
+        let state = AsrTrackerState::from_array(::core::array::from_fn(|i| a.state[i]));
+        let params = AsrTrackerParams::from_scalars(
+            ::core::array::from_fn(|i| a.params[i]),
+        );
+        let step = self.solve(&state, &reference, &params)?;
+        for (j, m) in step.moves.iter().enumerate() {
+            for (i, v) in m.to_array().iter().enumerate() {
+                decision[j * 4usize + i] = *v;
+            }
+        }
+        for (s, v) in step.slacks.iter().enumerate() {
+            decision[8usize + s] = *v;
+        }
+        Ok(step.status)
+    }
+    fn set_moves_flat(
+        &mut self,
+        moves: &[T],
+    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+        if moves.len() != 8usize {
+            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+        }
+        self.moves = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+            moves[j * 4usize + i]
+        }));
+        Ok(())
+    }
+    fn reset(&mut self) {
+        AsrTracker::reset(self)
+    }
+}
 
 /// Tracker of the amphibious spherical robot.
 ///
@@ -22168,5 +22229,68 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
                     false,
                 ),
         })
+    }
+}
+#[allow(clippy::identity_op)]
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ::mpc_runtime::mpc::Controller<T>
+for AsrTrackerUnrolled<T> {
+    fn solve_flat(
+        &mut self,
+        a: &::mpc_runtime::mpc::Arguments<'_, T>,
+        decision: &mut [T],
+    ) -> Result<::mpc_runtime::mpc::Status, ::mpc_runtime::mpc::SolveError> {
+        let lengths = [
+            (a.state.len(), 5usize),
+            (a.track.len(), 60usize),
+            (a.input_reference.len(), 4usize),
+            (a.previous_input.len(), 4usize),
+            (a.params.len(), 1usize),
+            (decision.len(), 88usize),
+        ];
+        if lengths.iter().any(|(got, want)| got != want) {
+            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+        }
+        let reference = AsrTrackerUnrolledReference {
+            track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                a.track[k * 3usize + c]
+            })),
+            input: AsrTrackerUnrolledInput::from_array(
+                ::core::array::from_fn(|i| a.input_reference[i]),
+            ),
+            previous_input: AsrTrackerUnrolledInput::from_array(
+                ::core::array::from_fn(|i| a.previous_input[i]),
+            ),
+        };
+        let state = AsrTrackerUnrolledState::from_array(
+            ::core::array::from_fn(|i| a.state[i]),
+        );
+        let params = AsrTrackerUnrolledParams::from_scalars(
+            ::core::array::from_fn(|i| a.params[i]),
+        );
+        let step = self.solve(&state, &reference, &params)?;
+        for (j, m) in step.moves.iter().enumerate() {
+            for (i, v) in m.to_array().iter().enumerate() {
+                decision[j * 4usize + i] = *v;
+            }
+        }
+        for (s, v) in step.slacks.iter().enumerate() {
+            decision[8usize + s] = *v;
+        }
+        Ok(step.status)
+    }
+    fn set_moves_flat(
+        &mut self,
+        moves: &[T],
+    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+        if moves.len() != 8usize {
+            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+        }
+        self.moves = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+            moves[j * 4usize + i]
+        }));
+        Ok(())
+    }
+    fn reset(&mut self) {
+        AsrTrackerUnrolled::reset(self)
     }
 }

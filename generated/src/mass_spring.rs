@@ -3308,3 +3308,64 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
         })
     }
 }
+#[allow(clippy::identity_op)]
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ::mpc_runtime::mpc::Controller<T>
+for MassSpring<T> {
+    fn solve_flat(
+        &mut self,
+        a: &::mpc_runtime::mpc::Arguments<'_, T>,
+        decision: &mut [T],
+    ) -> Result<::mpc_runtime::mpc::Status, ::mpc_runtime::mpc::SolveError> {
+        let lengths = [
+            (a.state.len(), 2usize),
+            (a.track.len(), 15usize),
+            (a.input_reference.len(), 1usize),
+            (a.previous_input.len(), 1usize),
+            (a.params.len(), 2usize),
+            (decision.len(), 48usize),
+        ];
+        if lengths.iter().any(|(got, want)| got != want) {
+            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+        }
+        let reference = MassSpringReference {
+            track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                a.track[k * 1usize + c]
+            })),
+            input: MassSpringInput::from_array(
+                ::core::array::from_fn(|i| a.input_reference[i]),
+            ),
+            previous_input: MassSpringInput::from_array(
+                ::core::array::from_fn(|i| a.previous_input[i]),
+            ),
+        };
+        let state = MassSpringState::from_array(::core::array::from_fn(|i| a.state[i]));
+        let params = MassSpringParams::from_scalars(
+            ::core::array::from_fn(|i| a.params[i]),
+        );
+        let step = self.solve(&state, &reference, &params)?;
+        for (j, m) in step.moves.iter().enumerate() {
+            for (i, v) in m.to_array().iter().enumerate() {
+                decision[j * 1usize + i] = *v;
+            }
+        }
+        for (s, v) in step.slacks.iter().enumerate() {
+            decision[3usize + s] = *v;
+        }
+        Ok(step.status)
+    }
+    fn set_moves_flat(
+        &mut self,
+        moves: &[T],
+    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+        if moves.len() != 3usize {
+            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+        }
+        self.moves = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+            moves[j * 1usize + i]
+        }));
+        Ok(())
+    }
+    fn reset(&mut self) {
+        MassSpring::reset(self)
+    }
+}

@@ -3400,6 +3400,67 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
         })
     }
 }
+#[allow(clippy::identity_op)]
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ::mpc_runtime::mpc::Controller<T>
+for Unicycle<T> {
+    fn solve_flat(
+        &mut self,
+        a: &::mpc_runtime::mpc::Arguments<'_, T>,
+        decision: &mut [T],
+    ) -> Result<::mpc_runtime::mpc::Status, ::mpc_runtime::mpc::SolveError> {
+        let lengths = [
+            (a.state.len(), 3usize),
+            (a.track.len(), 45usize),
+            (a.input_reference.len(), 2usize),
+            (a.previous_input.len(), 2usize),
+            (a.params.len(), 0usize),
+            (decision.len(), 6usize),
+        ];
+        if lengths.iter().any(|(got, want)| got != want) {
+            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+        }
+        let reference = UnicycleReference {
+            track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                a.track[k * 3usize + c]
+            })),
+            input: UnicycleInput::from_array(
+                ::core::array::from_fn(|i| a.input_reference[i]),
+            ),
+            previous_input: UnicycleInput::from_array(
+                ::core::array::from_fn(|i| a.previous_input[i]),
+            ),
+        };
+        let state = UnicycleState::from_array(::core::array::from_fn(|i| a.state[i]));
+        let params = UnicycleParams::from_scalars(
+            ::core::array::from_fn(|i| a.params[i]),
+        );
+        let step = self.solve(&state, &reference, &params)?;
+        for (j, m) in step.moves.iter().enumerate() {
+            for (i, v) in m.to_array().iter().enumerate() {
+                decision[j * 2usize + i] = *v;
+            }
+        }
+        for (s, v) in step.slacks.iter().enumerate() {
+            decision[6usize + s] = *v;
+        }
+        Ok(step.status)
+    }
+    fn set_moves_flat(
+        &mut self,
+        moves: &[T],
+    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+        if moves.len() != 6usize {
+            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+        }
+        self.moves = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+            moves[j * 2usize + i]
+        }));
+        Ok(())
+    }
+    fn reset(&mut self) {
+        Unicycle::reset(self)
+    }
+}
 
 /// A unicycle steered by its speed and turn rate.
 ///
@@ -4980,5 +5041,68 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
                     false,
                 ),
         })
+    }
+}
+#[allow(clippy::identity_op)]
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ::mpc_runtime::mpc::Controller<T>
+for UnicycleLooped<T> {
+    fn solve_flat(
+        &mut self,
+        a: &::mpc_runtime::mpc::Arguments<'_, T>,
+        decision: &mut [T],
+    ) -> Result<::mpc_runtime::mpc::Status, ::mpc_runtime::mpc::SolveError> {
+        let lengths = [
+            (a.state.len(), 3usize),
+            (a.track.len(), 45usize),
+            (a.input_reference.len(), 2usize),
+            (a.previous_input.len(), 2usize),
+            (a.params.len(), 0usize),
+            (decision.len(), 6usize),
+        ];
+        if lengths.iter().any(|(got, want)| got != want) {
+            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+        }
+        let reference = UnicycleLoopedReference {
+            track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                a.track[k * 3usize + c]
+            })),
+            input: UnicycleLoopedInput::from_array(
+                ::core::array::from_fn(|i| a.input_reference[i]),
+            ),
+            previous_input: UnicycleLoopedInput::from_array(
+                ::core::array::from_fn(|i| a.previous_input[i]),
+            ),
+        };
+        let state = UnicycleLoopedState::from_array(
+            ::core::array::from_fn(|i| a.state[i]),
+        );
+        let params = UnicycleLoopedParams::from_scalars(
+            ::core::array::from_fn(|i| a.params[i]),
+        );
+        let step = self.solve(&state, &reference, &params)?;
+        for (j, m) in step.moves.iter().enumerate() {
+            for (i, v) in m.to_array().iter().enumerate() {
+                decision[j * 2usize + i] = *v;
+            }
+        }
+        for (s, v) in step.slacks.iter().enumerate() {
+            decision[6usize + s] = *v;
+        }
+        Ok(step.status)
+    }
+    fn set_moves_flat(
+        &mut self,
+        moves: &[T],
+    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+        if moves.len() != 6usize {
+            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+        }
+        self.moves = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+            moves[j * 2usize + i]
+        }));
+        Ok(())
+    }
+    fn reset(&mut self) {
+        UnicycleLooped::reset(self)
     }
 }

@@ -69,6 +69,8 @@ pub enum SolveError {
     /// The QP's answer was swamped by rounding: the arguments are scaled far beyond the
     /// problem's (say a state of 1e300 against unit bounds).
     Inaccurate,
+    /// A slice given to [`Controller`] has the wrong length.
+    Dimensions,
 }
 
 impl SolveError {
@@ -100,6 +102,7 @@ impl core::fmt::Display for SolveError {
                     "the QP's answer is swamped by rounding (badly scaled arguments)"
                 )
             }
+            SolveError::Dimensions => write!(f, "a slice has the wrong length"),
         }
     }
 }
@@ -241,6 +244,38 @@ pub trait Model {
     fn step_into<S: crate::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]);
     /// The declared outputs at `x`.
     fn outputs_into<S: crate::Scalar>(x: &[S], p: &[S], y: &mut [S]);
+}
+
+/// The arguments of one solve as flat slices (see [`Controller`]).
+#[derive(Clone, Copy, Debug)]
+pub struct Arguments<'a, T> {
+    /// The measured state (`STATES` values).
+    pub state: &'a [T],
+    /// The reference window, row by row (`HORIZON` rows of `REFERENCE` values).
+    pub track: &'a [T],
+    /// The input reference (`INPUTS` values).
+    pub input_reference: &'a [T],
+    /// The input applied before this step (`INPUTS` values).
+    pub previous_input: &'a [T],
+    /// The scalar run-time parameters (`PARAMS` values); run-time arrays are left empty.
+    pub params: &'a [T],
+}
+
+/// A generated controller seen through flat slices, for code that works with any
+/// controller (the tests against the witness, benchmarks, closed loops). Each generated
+/// controller implements it by converting to its typed records and calling its `solve`.
+pub trait Controller<T> {
+    /// Solves one step and writes the decision vector (the moves, then the slacks) into
+    /// `decision` (`QP_VARIABLES` values). A wrong length is `Err(Dimensions)`.
+    fn solve_flat(
+        &mut self,
+        args: &Arguments<'_, T>,
+        decision: &mut [T],
+    ) -> Result<Status, SolveError>;
+    /// Sets the moves the next solve starts from (`MOVES` moves of `INPUTS` values, flat).
+    fn set_moves_flat(&mut self, moves: &[T]) -> Result<(), SolveError>;
+    /// Forgets the previous solution.
+    fn reset(&mut self);
 }
 
 /// A fixed-capacity list with an active count: a run-time array parameter (e.g. the

@@ -9,7 +9,7 @@ use mpc_generated::double_integrator::*;
 use mpc_generated::mass_spring::*;
 use mpc_generated::rate_limited::*;
 use mpc_generated::unicycle::*;
-use mpc_runtime::mpc::{Model, SolveError};
+use mpc_runtime::mpc::{Arguments, Controller, Model, SolveError};
 use mpc_runtime::reference::mpc::{StepData, solve as witness};
 use mpc_runtime::reference::qp::ReferenceStatus;
 use proptest::prelude::*;
@@ -39,14 +39,6 @@ impl Case {
             previous_moves: self.previous_moves.clone(),
         }
     }
-}
-
-pub(crate) fn arr<const N: usize>(v: &[f64]) -> [f64; N] {
-    std::array::from_fn(|i| v[i])
-}
-
-pub(crate) fn window<const R: usize, const P: usize>(rows: &[Vec<f64>]) -> [[f64; R]; P] {
-    std::array::from_fn(|k| arr(&rows[k]))
 }
 
 /// A uniform vector in the box `[lo_i, hi_i]`.
@@ -90,18 +82,19 @@ pub(crate) struct Tally {
 /// Runs `cases` random steps through `solve` (the generated controller, which answers the
 /// decision vector: moves then slacks) and the witness; asserts agreement to 1e-6 relative
 /// to `max(1, |z|)` and returns the tally.
-pub(crate) fn agree<M: Model>(
+pub(crate) fn agree<M: Model + Controller<f64>>(
     cases: u32,
     strategy: impl Strategy<Value = Case>,
-    solve: &mut dyn FnMut(&Case) -> Result<Vec<f64>, SolveError>,
+    controller: &mut M,
 ) -> Tally {
     let tally = RefCell::new(Tally::default());
-    let solve = RefCell::new(solve);
+    let controller = RefCell::new(controller);
     let mut runner = TestRunner::new(config::cases(cases));
     let result = runner.run(&strategy, |case| {
         let w = witness::<M>(&case.data());
         prop_assert_eq!(&w.status, &ReferenceStatus::Solved);
-        let z = (solve.borrow_mut())(&case).map_err(|e| TestCaseError::fail(format!("{e}")))?;
+        let z = solve(*controller.borrow_mut(), &case)
+            .map_err(|e| TestCaseError::fail(format!("{e}")))?;
         let scale = w.z.iter().fold(1.0f64, |m, v| m.max(v.abs()));
         let gap = z
             .iter()
@@ -139,9 +132,26 @@ pub(crate) fn agree<M: Model>(
     t
 }
 
-/// The decision vector of a step: the moves, then the slacks.
-pub(crate) fn decision<const NU: usize>(moves: &[[f64; NU]], slacks: &[f64]) -> Vec<f64> {
-    moves.iter().flatten().chain(slacks).copied().collect()
+/// The generated controller's decision vector (moves, then slacks) for `case`, its nominal
+/// moves set to the case's previous moves.
+pub(crate) fn solve<C: Model + Controller<f64>>(
+    c: &mut C,
+    case: &Case,
+) -> Result<Vec<f64>, SolveError> {
+    let moves: Vec<f64> = case.previous_moves.iter().flatten().copied().collect();
+    c.set_moves_flat(&moves)?;
+    let track: Vec<f64> = case.track.iter().flatten().copied().collect();
+    let args = Arguments {
+        state: &case.state,
+        track: &track,
+        input_reference: &case.input_reference,
+        previous_input: &case.previous_input,
+        params: &case.params,
+    };
+    let n = C::DESCRIPTION.inputs.len() * C::DESCRIPTION.control + C::DESCRIPTION.slacks();
+    let mut z = vec![0.0; n];
+    c.solve_flat(&args, &mut z)?;
+    Ok(z)
 }
 
 // --- Hand-written models -------------------------------------------------------------
@@ -217,7 +227,7 @@ proptest! {
 
 #[test]
 fn double_integrator_agrees_with_the_witness() {
-    let mut c = DoubleIntegrator::new();
+    let mut c = Box::new(DoubleIntegrator::new());
     let strategy = (
         in_box(vec![-1.0, -0.5], vec![1.0, 0.5]),
         reference_rows(20, vec![-1.0, -0.2], vec![1.0, 0.2]),
@@ -232,28 +242,7 @@ fn double_integrator_agrees_with_the_witness() {
             params: vec![],
             previous_moves: moves.into_iter().map(|m| vec![m]).collect(),
         });
-    let t = agree::<DoubleIntegrator>(200, strategy, &mut |case| {
-        c.set_moves(
-            &case
-                .previous_moves
-                .iter()
-                .map(|m| DoubleIntegratorInput::from_array(arr(m)))
-                .collect::<Vec<_>>()
-                .try_into()
-                .unwrap(),
-        );
-        let reference = DoubleIntegratorReference {
-            track: window(&case.track),
-            input: DoubleIntegratorInput::from_array(arr(&case.input_reference)),
-            previous_input: DoubleIntegratorInput::from_array(arr(&case.previous_input)),
-        };
-        let step = c.solve(
-            &DoubleIntegratorState::from_array(arr(&case.state)),
-            &reference,
-            &DoubleIntegratorParams::default(),
-        )?;
-        Ok(decision(&step.moves.map(|m| m.to_array()), &step.slacks))
-    });
+    let t = agree(200, strategy, &mut *c);
     assert!(
         t.input_active * 4 >= t.cases,
         "input bounds active in too few cases"
@@ -266,7 +255,7 @@ fn double_integrator_agrees_with_the_witness() {
 
 #[test]
 fn mass_spring_agrees_with_the_witness() {
-    let mut c = MassSpring::new();
+    let mut c = Box::new(MassSpring::new());
     let strategy = (
         in_box(vec![-1.0, -1.0], vec![1.0, 1.0]),
         reference_rows(15, vec![-1.0], vec![1.0]),
@@ -282,22 +271,7 @@ fn mass_spring_agrees_with_the_witness() {
             previous_moves: moves.into_iter().map(|m| vec![m * params[0]]).collect(),
             params,
         });
-    let t = agree::<MassSpring>(200, strategy, &mut |case| {
-        c.set_moves(&std::array::from_fn(|j| {
-            MassSpringInput::from_array(arr(&case.previous_moves[j]))
-        }));
-        let reference = MassSpringReference {
-            track: window(&case.track),
-            input: MassSpringInput::from_array(arr(&case.input_reference)),
-            previous_input: MassSpringInput::from_array(arr(&case.previous_input)),
-        };
-        let step = c.solve(
-            &MassSpringState::from_array(arr(&case.state)),
-            &reference,
-            &MassSpringParams::from_scalars(arr(&case.params)),
-        )?;
-        Ok(decision(&step.moves.map(|m| m.to_array()), &step.slacks))
-    });
+    let t = agree(200, strategy, &mut *c);
     assert!(
         t.soft_active * 4 >= t.cases,
         "soft bounds active in too few cases"
@@ -339,23 +313,8 @@ fn unicycle_cases() -> impl Strategy<Value = Case> {
 
 #[test]
 fn unicycle_agrees_with_the_witness() {
-    let mut c = Unicycle::new();
-    let t = agree::<Unicycle>(200, unicycle_cases(), &mut |case| {
-        c.set_moves(&std::array::from_fn(|j| {
-            UnicycleInput::from_array(arr(&case.previous_moves[j]))
-        }));
-        let reference = UnicycleReference {
-            track: window(&case.track),
-            input: UnicycleInput::from_array(arr(&case.input_reference)),
-            previous_input: UnicycleInput::from_array(arr(&case.previous_input)),
-        };
-        let step = c.solve(
-            &UnicycleState::from_array(arr(&case.state)),
-            &reference,
-            &UnicycleParams::default(),
-        )?;
-        Ok(decision(&step.moves.map(|m| m.to_array()), &step.slacks))
-    });
+    let mut c = Box::new(Unicycle::new());
+    let t = agree(200, unicycle_cases(), &mut *c);
     assert!(
         t.input_active * 4 >= t.cases,
         "input bounds active in too few cases"
@@ -368,7 +327,7 @@ fn unicycle_agrees_with_the_witness() {
 
 #[test]
 fn rate_limited_agrees_with_the_witness() {
-    let mut c = RateLimited::new();
+    let mut c = Box::new(RateLimited::new());
     let strategy = (
         in_box(vec![1.0, 1.0], vec![2.0, 2.0]),
         reference_rows(12, vec![1.0, 1.0], vec![2.0, 2.0]),
@@ -384,22 +343,7 @@ fn rate_limited_agrees_with_the_witness() {
             params: vec![dq],
             previous_moves,
         });
-    let t = agree::<RateLimited>(200, strategy, &mut |case| {
-        c.set_moves(&std::array::from_fn(|j| {
-            RateLimitedInput::from_array(arr(&case.previous_moves[j]))
-        }));
-        let reference = RateLimitedReference {
-            track: window(&case.track),
-            input: RateLimitedInput::from_array(arr(&case.input_reference)),
-            previous_input: RateLimitedInput::from_array(arr(&case.previous_input)),
-        };
-        let step = c.solve(
-            &RateLimitedState::from_array(arr(&case.state)),
-            &reference,
-            &RateLimitedParams::from_scalars(arr(&case.params)),
-        )?;
-        Ok(decision(&step.moves.map(|m| m.to_array()), &step.slacks))
-    });
+    let t = agree(200, strategy, &mut *c);
     assert!(
         t.rate_active * 2 >= t.cases,
         "increment bounds active in too few cases"
@@ -425,17 +369,27 @@ proptest! {
     fn looped_and_unrolled_agree(case in unicycle_cases()) {
         let (mut a, mut b) = (Unicycle::new(), UnicycleLooped::new());
         prop_assert!(Unicycle::UNROLLED && !UnicycleLooped::UNROLLED);
-        let moves: [[f64; 2]; 3] = std::array::from_fn(|j| arr(&case.previous_moves[j]));
-        a.set_moves(&moves.map(UnicycleInput::from_array));
-        b.set_moves(&moves.map(UnicycleLoopedInput::from_array));
-        let x = arr(&case.state);
-        let sa = a.solve(&UnicycleState::from_array(x), &UnicycleReference { track: window(&case.track), ..Default::default() }, &Default::default()).unwrap();
-        let sb = b.solve(&UnicycleLoopedState::from_array(x), &UnicycleLoopedReference { track: window(&case.track), ..Default::default() }, &Default::default()).unwrap();
-        let (qa, qb) = (a.qp(), b.qp());
-        let gap = relative_gap;
-        prop_assert!(gap(qa.h.as_flattened(), qb.h.as_flattened()) <= 1e-12);
-        prop_assert!(gap(&qa.g, &qb.g) <= 1e-12);
-        let (za, zb) = (decision(&sa.moves.map(|m| m.to_array()), &sa.slacks), decision(&sb.moves.map(|m| m.to_array()), &sb.slacks));
-        prop_assert!(gap(&za, &zb) <= 1e-12, "{za:?} vs {zb:?}");
+        let (za, zb) = (solve(&mut a, &case).unwrap(), solve(&mut b, &case).unwrap());
+        prop_assert!(same_qp(a.qp(), b.qp()));
+        prop_assert!(relative_gap(&za, &zb) <= 1e-12, "{za:?} vs {zb:?}");
     }
+}
+
+/// Whether two QPs agree to 1e-12 (`H`, `g`, rows and their sides).
+pub(crate) fn same_qp<const N: usize, const M: usize>(
+    a: &mpc_runtime::qp::QpProblem<f64, N, M>,
+    b: &mpc_runtime::qp::QpProblem<f64, N, M>,
+) -> bool {
+    let finite = |v: &[f64]| {
+        v.iter()
+            .map(|x| if x.is_finite() { *x } else { 0.0 })
+            .collect::<Vec<_>>()
+    };
+    relative_gap(a.h.as_flattened(), b.h.as_flattened()) <= 1e-12
+        && relative_gap(&a.g, &b.g) <= 1e-12
+        && relative_gap(a.a.as_flattened(), b.a.as_flattened()) <= 1e-12
+        && relative_gap(&finite(&a.lba), &finite(&b.lba)) <= 1e-12
+        && relative_gap(&finite(&a.uba), &finite(&b.uba)) <= 1e-12
+        && a.lb == b.lb
+        && a.ub == b.ub
 }

@@ -109,25 +109,8 @@ fn asr_cases() -> impl Strategy<Value = crate::controllers::Case> {
 /// increment bounds) solves steps as the witness does.
 #[test]
 fn asr_tracker_agrees_with_the_witness() {
-    use crate::controllers::{agree, arr, decision, window};
-    let mut c = Box::new(AsrTracker::new());
     const { assert!(!AsrTracker::UNROLLED) };
-    let t = agree::<AsrTracker>(40, asr_cases(), &mut |case| {
-        c.set_moves(&std::array::from_fn(|j| {
-            AsrTrackerInput::from_array(arr(&case.previous_moves[j]))
-        }));
-        let reference = AsrTrackerReference {
-            track: window(&case.track),
-            input: AsrTrackerInput::from_array(arr(&case.input_reference)),
-            previous_input: AsrTrackerInput::from_array(arr(&case.previous_input)),
-        };
-        let step = c.solve(
-            &AsrTrackerState::from_array(arr(&case.state)),
-            &reference,
-            &AsrTrackerParams::from_scalars(arr(&case.params)),
-        )?;
-        Ok(decision(&step.moves.map(|m| m.to_array()), &step.slacks))
-    });
+    let t = crate::controllers::agree(40, asr_cases(), &mut *Box::new(AsrTracker::new()));
     assert!(t.soft_active > 0 && t.rate_active > 0);
 }
 
@@ -138,29 +121,10 @@ proptest! {
     /// and give the same answer, to 1e-12.
     #[test]
     fn asr_tracker_looped_and_unrolled_agree(case in asr_cases()) {
-        use crate::controllers::{arr, decision, relative_gap, window};
+        use crate::controllers::{relative_gap, same_qp, solve};
         let (mut a, mut b) = (Box::new(AsrTracker::new()), Box::new(AsrTrackerUnrolled::new()));
-        let moves: [[f64; 4]; 2] = std::array::from_fn(|j| arr(&case.previous_moves[j]));
-        a.set_moves(&moves.map(AsrTrackerInput::from_array));
-        b.set_moves(&moves.map(AsrTrackerUnrolledInput::from_array));
-        let (x, u0) = (arr(&case.state), arr(&case.previous_input));
-        let sa = a.solve(
-            &AsrTrackerState::from_array(x),
-            &AsrTrackerReference { track: window(&case.track), input: Default::default(), previous_input: AsrTrackerInput::from_array(u0) },
-            &AsrTrackerParams::from_scalars(arr(&case.params)),
-        ).unwrap();
-        let sb = b.solve(
-            &AsrTrackerUnrolledState::from_array(x),
-            &AsrTrackerUnrolledReference { track: window(&case.track), input: Default::default(), previous_input: AsrTrackerUnrolledInput::from_array(u0) },
-            &AsrTrackerUnrolledParams::from_scalars(arr(&case.params)),
-        ).unwrap();
-        let (qa, qb) = (a.qp(), b.qp());
-        prop_assert!(relative_gap(qa.h.as_flattened(), qb.h.as_flattened()) <= 1e-12);
-        prop_assert!(relative_gap(&qa.g, &qb.g) <= 1e-12);
-        prop_assert!(relative_gap(qa.a.as_flattened(), qb.a.as_flattened()) <= 1e-12);
-        prop_assert!(relative_gap(&qa.uba, &qb.uba) <= 1e-12);
-        let za = decision(&sa.moves.map(|m| m.to_array()), &sa.slacks);
-        let zb = decision(&sb.moves.map(|m| m.to_array()), &sb.slacks);
+        let (za, zb) = (solve(&mut *a, &case).unwrap(), solve(&mut *b, &case).unwrap());
+        prop_assert!(same_qp(a.qp(), b.qp()));
         prop_assert!(relative_gap(&za, &zb) <= 1e-12, "{za:?} vs {zb:?}");
     }
 }

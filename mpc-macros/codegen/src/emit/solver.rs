@@ -840,5 +840,61 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
             }
         }
     };
+    let nr = layout.reference.len();
+    let track_len = np * nr;
+    let npar = f.params;
+    let flat = quote! {
+        // Index arithmetic over the emitted sizes (`j * 1 + i` for one input).
+        #[allow(clippy::identity_op)]
+        impl<T: #real + #rt::Scalar> #rt::mpc::Controller<T> for #name<T> {
+            fn solve_flat(
+                &mut self,
+                a: &#rt::mpc::Arguments<'_, T>,
+                decision: &mut [T],
+            ) -> Result<#rt::mpc::Status, #rt::mpc::SolveError> {
+                let lengths = [
+                    (a.state.len(), #ns),
+                    (a.track.len(), #track_len),
+                    (a.input_reference.len(), #nu),
+                    (a.previous_input.len(), #nu),
+                    (a.params.len(), #npar),
+                    (decision.len(), #n),
+                ];
+                if lengths.iter().any(|(got, want)| got != want) {
+                    return Err(#rt::mpc::SolveError::Dimensions);
+                }
+                let reference = #reference {
+                    track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| a.track[k * #nr + c])),
+                    input: #input::from_array(::core::array::from_fn(|i| a.input_reference[i])),
+                    previous_input: #input::from_array(::core::array::from_fn(|i| a.previous_input[i])),
+                };
+                let state = #state::from_array(::core::array::from_fn(|i| a.state[i]));
+                let params = #params::from_scalars(::core::array::from_fn(|i| a.params[i]));
+                let step = self.solve(&state, &reference, &params)?;
+                for (j, m) in step.moves.iter().enumerate() {
+                    for (i, v) in m.to_array().iter().enumerate() {
+                        decision[j * #nu + i] = *v;
+                    }
+                }
+                for (s, v) in step.slacks.iter().enumerate() {
+                    decision[#nuc + s] = *v;
+                }
+                Ok(step.status)
+            }
+
+            fn set_moves_flat(&mut self, moves: &[T]) -> Result<(), #rt::mpc::SolveError> {
+                if moves.len() != #nuc {
+                    return Err(#rt::mpc::SolveError::Dimensions);
+                }
+                self.moves = ::core::array::from_fn(|j| ::core::array::from_fn(|i| moves[j * #nu + i]));
+                Ok(())
+            }
+
+            fn reset(&mut self) {
+                #name::reset(self)
+            }
+        }
+    };
+    let items = quote!(#items #flat);
     Ok(Solver { fields, items })
 }
