@@ -19,6 +19,9 @@ pub struct AsrTracker<T = f64> {
     sens: [[T; 8usize]; 5usize],
     hsum: [[T; 8usize]; 8usize],
     gsum: [T; 8usize],
+    z: [T; 88usize],
+    y_bounds: [T; 88usize],
+    y_rows: [T; 82usize],
 }
 ///The states of [`AsrTracker`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -186,10 +189,17 @@ pub struct AsrTrackerStep<T = f64> {
     pub states: [AsrTrackerState<T>; 20usize],
     /// The slacks of the soft bounds (bound, side, then stage order).
     pub slacks: [T; 80usize],
-    /// The QP's objective (the cost up to a constant).
+    /// The objective of the returned moves (the model simulated).
     pub objective: T,
-    /// QP working-set changes.
+    /// Linearisations solved as QPs: SQP iterations (1 in the other modes).
     pub iterations: usize,
+    /// QP working-set changes, over all iterations.
+    pub qp_iterations: usize,
+    /// The scaled KKT residual: at the returned moves for `sqp`, at the linearisation
+    /// point for the one-iteration modes.
+    pub kkt_residual: T,
+    /// The last line-search step (1 for a full step, and in the modes without one).
+    pub step_length: T,
     /// How the solve ended.
     pub status: ::mpc_runtime::mpc::Status,
     /// The largest violation of an increment row (0 when converged).
@@ -4192,8 +4202,9 @@ impl AsrTracker {
     pub fn new() -> Self {
         Self::default()
     }
-    /// Arithmetic operations per solve of the generated code (simulation,
-    /// linearisation, condensing, prediction), counted in the macro.
+    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+    /// derivatives, condensing) and one prediction, counted in the macro; an SQP
+    /// iteration repeats it.
     pub const GENERATED_OPERATIONS: usize = 71912usize;
     /// Whether the condensing code is unrolled over the stages (else a loop).
     pub const UNROLLED: bool = false;
@@ -4213,6 +4224,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for AsrTracker<T> {
             sens: [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 5usize],
             hsum: [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 8usize],
             gsum: [<T as ::mpc_runtime::Real>::ZERO; 8usize],
+            z: [<T as ::mpc_runtime::Real>::ZERO; 88usize],
+            y_bounds: [<T as ::mpc_runtime::Real>::ZERO; 88usize],
+            y_rows: [<T as ::mpc_runtime::Real>::ZERO; 82usize],
         };
         c.init();
         c
@@ -4273,43 +4287,48 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
     pub fn set_moves(&mut self, moves: &[AsrTrackerInput<T>; 2usize]) {
         self.moves = moves.map(|m| m.to_array());
     }
-    /// The QP of the last solve (the generic path and the tests compare against it).
+    /// The QP of the last linearisation (the tests compare it with the witness's).
     pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 88usize, 82usize> {
         &self.qp
     }
-    ///Solves one step: simulates the model from `state` under the previous moves shifted by one stage, linearising along the way, condenses (looped over the stages), solves the QP (warm-started from the previous working set) and returns the moves. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    pub fn solve(
-        &mut self,
+    /// `Err` for a non-finite argument.
+    fn check(
         state: &AsrTrackerState<T>,
         reference: &AsrTrackerReference<T>,
         params: &AsrTrackerParams<T>,
-    ) -> Result<AsrTrackerStep<T>, ::mpc_runtime::mpc::SolveError> {
+    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
         use ::mpc_runtime::mpc::{Argument, SolveError};
         let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
-        let x0 = state.to_array();
-        if !finite(&x0) {
+        if !finite(&state.to_array()) {
             return Err(SolveError::NonFinite(Argument::State));
         }
-        let uref = reference.input.to_array();
-        if !reference.track.iter().all(|r| finite(r)) || !finite(&uref) {
+        if !reference.track.iter().all(|r| finite(r))
+            || !finite(&reference.input.to_array())
+        {
             return Err(SolveError::NonFinite(Argument::Reference));
         }
-        let uprev = reference.previous_input.to_array();
-        if !finite(&uprev) {
+        if !finite(&reference.previous_input.to_array()) {
             return Err(SolveError::NonFinite(Argument::PreviousInput));
         }
         if !params.is_finite() {
             return Err(SolveError::NonFinite(Argument::Params));
         }
+        Ok(())
+    }
+    /// Simulates and linearises the model along the nominal moves `self.ubar`,
+    /// evaluates the penalties, condenses, and sets the QP's bounds.
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    fn linearize_at(
+        &mut self,
+        state: &AsrTrackerState<T>,
+        reference: &AsrTrackerReference<T>,
+        params: &AsrTrackerParams<T>,
+    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
         let p = params.scalars();
-        for j in 0..2usize {
-            let src = (j + 1).min(1usize);
-            for i in 0..4usize {
-                self.ubar[j * 4usize + i] = self.moves[src][i];
-            }
-        }
-        self.xbar[0] = x0;
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        self.xbar[0] = state.to_array();
         for k in 0..20usize {
             let m = k.min(1usize);
             let u: [T; 4usize] = ::core::array::from_fn(|i| self.ubar[m * 4usize + i]);
@@ -4324,7 +4343,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
             && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
             && self.obs_jac.iter().all(|r| finite(r));
         if !model_finite {
-            return Err(SolveError::ModelNonFinite);
+            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         {
             let c8: T = uref[0usize];
@@ -6191,48 +6210,389 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
             self.qp.uba[r] = <T as ::mpc_runtime::Scalar>::constant(2.0)
                 - self.offset[r];
         }
-        let solution = self.solver.solve(&self.qp, ::mpc_runtime::qp::Start::Previous);
-        if let Some(e) = SolveError::from_qp(solution.status) {
-            return Err(e);
+        Ok(())
+    }
+    /// The QP's point for the nominal moves: the moves and the smallest slacks that
+    /// hold the soft rows (the violations).
+    fn nominal_point(&self) -> [T; 88usize] {
+        let mut z = [<T as ::mpc_runtime::Real>::ZERO; 88usize];
+        for c in 0..8usize {
+            z[c] = self.ubar[c];
         }
-        let status = if solution.status == ::mpc_runtime::qp::QpStatus::Solved {
-            ::mpc_runtime::mpc::Status::Converged
-        } else {
-            ::mpc_runtime::mpc::Status::MaxIterations
+        for r in 0..80usize {
+            let mut v = <T as ::mpc_runtime::Real>::ZERO;
+            for c in 0..8usize {
+                v += self.qp.a[r][c] * self.ubar[c];
+            }
+            let s = if ::mpc_runtime::Real::is_finite(self.qp.uba[r]) {
+                v - self.qp.uba[r]
+            } else {
+                self.qp.lba[r] - v
+            };
+            z[8usize + r] = ::mpc_runtime::Real::max(
+                s,
+                <T as ::mpc_runtime::Real>::ZERO,
+            );
+        }
+        z
+    }
+    /// The scaled KKT residual of the current linearisation's point (`nominal_point`)
+    /// with the multipliers `y_bounds`, `y_rows` (convention `Hz + g + y_b + A'y_r
+    /// = 0`): stationarity and complementarity over `max(1, |grad|)`, and the
+    /// violation of the increment rows. The QP models the objective exactly to first
+    /// order, so this is the problem's own KKT residual.
+    #[allow(clippy::all)]
+    fn kkt_residual(
+        &self,
+        z: &[T; 88usize],
+        y_bounds: &[T; 88usize],
+        y_rows: &[T; 82usize],
+    ) -> T {
+        let hz = self.qp.hessian_times(z);
+        let mut grad_norm = <T as ::mpc_runtime::Real>::ONE;
+        let mut stat = <T as ::mpc_runtime::Real>::ZERO;
+        let mut compl = <T as ::mpc_runtime::Real>::ZERO;
+        let mut primal = <T as ::mpc_runtime::Real>::ZERO;
+        for i in 0..88usize {
+            let gi = hz[i] + self.qp.g[i];
+            grad_norm = ::mpc_runtime::Real::max(
+                grad_norm,
+                ::mpc_runtime::Real::abs(gi),
+            );
+            let mut si = gi + y_bounds[i];
+            for r in 0..82usize {
+                si += self.qp.a[r][i] * y_rows[r];
+            }
+            stat = ::mpc_runtime::Real::max(stat, ::mpc_runtime::Real::abs(si));
+            let (lb, ub, y) = (self.qp.lb[i], self.qp.ub[i], y_bounds[i]);
+            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(ub)
+            {
+                compl = ::mpc_runtime::Real::max(
+                    compl,
+                    y
+                        * ::mpc_runtime::Real::max(
+                            ub - z[i],
+                            <T as ::mpc_runtime::Real>::ZERO,
+                        ),
+                );
+            }
+            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lb)
+            {
+                compl = ::mpc_runtime::Real::max(
+                    compl,
+                    -y
+                        * ::mpc_runtime::Real::max(
+                            z[i] - lb,
+                            <T as ::mpc_runtime::Real>::ZERO,
+                        ),
+                );
+            }
+            primal = ::mpc_runtime::Real::max(
+                primal,
+                ::mpc_runtime::Real::max(lb - z[i], z[i] - ub),
+            );
+        }
+        let mut values = [<T as ::mpc_runtime::Real>::ZERO; 82usize];
+        for r in 0..82usize {
+            for i in 0..88usize {
+                values[r] += self.qp.a[r][i] * z[i];
+            }
+            let (lo, hi, y, v) = (self.qp.lba[r], self.qp.uba[r], y_rows[r], values[r]);
+            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(hi)
+            {
+                compl = ::mpc_runtime::Real::max(
+                    compl,
+                    y
+                        * ::mpc_runtime::Real::max(
+                            hi - v,
+                            <T as ::mpc_runtime::Real>::ZERO,
+                        ),
+                );
+            }
+            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lo)
+            {
+                compl = ::mpc_runtime::Real::max(
+                    compl,
+                    -y
+                        * ::mpc_runtime::Real::max(
+                            v - lo,
+                            <T as ::mpc_runtime::Real>::ZERO,
+                        ),
+                );
+            }
+        }
+        for r in 80usize..82usize {
+            let (lo, hi, v) = (self.qp.lba[r], self.qp.uba[r], values[r]);
+            primal = ::mpc_runtime::Real::max(
+                primal,
+                ::mpc_runtime::Real::max(lo - v, v - hi),
+            );
+        }
+        ::mpc_runtime::Real::max(
+            ::mpc_runtime::Real::max(stat, compl) / grad_norm,
+            primal,
+        )
+    }
+    /// The objective of `moves` from `state`: the cost of the declared problem with
+    /// the model simulated, the soft bounds' slacks at their smallest (the
+    /// violations), and the penalties summed over their arrays' entries.
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    pub fn objective(
+        state: &AsrTrackerState<T>,
+        moves: &[[T; 4usize]; 2usize],
+        reference: &AsrTrackerReference<T>,
+        params: &AsrTrackerParams<T>,
+    ) -> T {
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut x = state.to_array();
+        for k in 0..20usize {
+            x = AsrTracker::step(&x, &moves[k.min(1usize)], &p);
+            let (obs, _) = AsrTracker::observe(&x, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
+            let e = obs[1usize] - reference.track[k][1usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
+            let e = obs[2usize] - reference.track[k][2usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            let v = -p[0usize] - obs[3usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+            }
+            let v = obs[3usize] - p[0usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+            }
+            let v = <T as ::mpc_runtime::Scalar>::constant(-2.0) - obs[4usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+            }
+            let v = obs[4usize] - <T as ::mpc_runtime::Scalar>::constant(2.0);
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+            }
+            if k + 1 == 20usize {}
+        }
+        for j in 0..2usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+        }
+        for j in 0..2usize {
+            let e = moves[j][1usize] - uref[1usize];
+            let d = moves[j][1usize]
+                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+        }
+        for j in 0..2usize {
+            let e = moves[j][2usize] - uref[2usize];
+            let d = moves[j][2usize]
+                - if j == 0 { uprev[2usize] } else { moves[j - 1][2usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+        }
+        for j in 0..2usize {
+            let e = moves[j][3usize] - uref[3usize];
+            let d = moves[j][3usize]
+                - if j == 0 { uprev[3usize] } else { moves[j - 1][3usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+        }
+        cost
+    }
+    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+    /// where the objective is differentiable (a soft bound exactly at its limit takes
+    /// the side without its slack): one linearisation along `moves`.
+    pub fn objective_gradient(
+        &mut self,
+        state: &AsrTrackerState<T>,
+        moves: &[[T; 4usize]; 2usize],
+        reference: &AsrTrackerReference<T>,
+        params: &AsrTrackerParams<T>,
+    ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
+        Self::check(state, reference, params)?;
+        for j in 0..2usize {
+            for i in 0..4usize {
+                self.ubar[j * 4usize + i] = moves[j][i];
+            }
+        }
+        self.linearize_at(state, reference, params)?;
+        let z = self.nominal_point();
+        let hz = self.qp.hessian_times(&z);
+        let mut grad: [T; 8usize] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
+        for r in 0..80usize {
+            let s = z[8usize + r];
+            if s > <T as ::mpc_runtime::Real>::ZERO {
+                let v = 8usize + r;
+                let weight = self.qp.g[v] + self.qp.h[v][v] * s;
+                let sign = -self.qp.a[r][v];
+                for c in 0..8usize {
+                    grad[c] += weight * sign * self.qp.a[r][c];
+                }
+            }
+        }
+        Ok(grad)
+    }
+    ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    pub fn solve(
+        &mut self,
+        state: &AsrTrackerState<T>,
+        reference: &AsrTrackerReference<T>,
+        params: &AsrTrackerParams<T>,
+    ) -> Result<AsrTrackerStep<T>, ::mpc_runtime::mpc::SolveError> {
+        use ::mpc_runtime::mpc::SolveError;
+        Self::check(state, reference, params)?;
+        for j in 0..2usize {
+            let src = (j + 1).min(1usize);
+            for i in 0..4usize {
+                self.ubar[j * 4usize + i] = self.moves[src][i];
+            }
+        }
+        self.linearize_at(state, reference, params)?;
+        let to_moves = |u: &[T; 8usize]| -> [[T; 4usize]; 2usize] {
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * 4usize + i]))
         };
-        let z = solution.z;
+        let mut merit = if false {
+            Self::objective(state, &to_moves(&self.ubar), reference, params)
+        } else {
+            <T as ::mpc_runtime::Real>::ZERO
+        };
+        let mut iterations = 0;
+        let mut qp_iterations = 0;
+        let mut step_length = <T as ::mpc_runtime::Real>::ONE;
+        let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
+        let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
+        let mut converged = false;
+        loop {
+            if false && iterations > 0 {
+                let z0 = self.nominal_point();
+                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
+                if kkt <= <T as ::mpc_runtime::Scalar>::constant(0.0) {
+                    converged = true;
+                    break;
+                }
+            }
+            if iterations == 1usize {
+                break;
+            }
+            let solution = self
+                .solver
+                .solve(&self.qp, ::mpc_runtime::qp::Start::Previous);
+            qp_iterations += solution.iterations;
+            if let Some(e) = SolveError::from_qp(solution.status) {
+                if iterations == 0 {
+                    return Err(e);
+                }
+                break;
+            }
+            let qp_converged = solution.status == ::mpc_runtime::qp::QpStatus::Solved;
+            max_row_violation = solution.max_row_violation;
+            self.z = solution.z;
+            self.y_bounds = solution.y_bounds;
+            self.y_rows = solution.y_rows;
+            let qp_objective = solution.objective;
+            iterations += 1;
+            if !false {
+                let z0 = self.nominal_point();
+                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
+                for c in 0..8usize {
+                    self.ubar[c] = self.z[c];
+                }
+                converged = qp_converged;
+                break;
+            }
+            let z0 = self.nominal_point();
+            let predicted = self.qp.objective(&z0) - qp_objective;
+            let small = T::from_f64(1e-12)
+                * (<T as ::mpc_runtime::Real>::ONE + ::mpc_runtime::Real::abs(merit));
+            let start = self.ubar;
+            let mut alpha = <T as ::mpc_runtime::Real>::ONE;
+            let mut trial = start;
+            let mut trial_merit = merit;
+            for _ in 0..30 {
+                for c in 0..8usize {
+                    trial[c] = start[c] + alpha * (self.z[c] - start[c]);
+                }
+                trial_merit = Self::objective(
+                    state,
+                    &to_moves(&trial),
+                    reference,
+                    params,
+                );
+                let enough = trial_merit
+                    <= merit - T::from_f64(1e-4) * alpha * predicted;
+                if enough || predicted <= small {
+                    break;
+                }
+                alpha = alpha * T::from_f64(0.5);
+            }
+            step_length = alpha;
+            self.ubar = trial;
+            merit = trial_merit;
+            if self.linearize_at(state, reference, params).is_err() {
+                return Err(SolveError::ModelNonFinite);
+            }
+        }
         for j in 0..2usize {
             for i in 0..4usize {
                 let v = j * 4usize + i;
                 self.moves[j][i] = ::mpc_runtime::Real::min(
-                    ::mpc_runtime::Real::max(z[v], self.qp.lb[v]),
+                    ::mpc_runtime::Real::max(self.ubar[v], self.qp.lb[v]),
                     self.qp.ub[v],
                 );
             }
         }
+        let x0 = state.to_array();
+        let p = params.scalars();
         let mut x = x0;
         let mut states = [AsrTrackerState::from_array(x0); 20usize];
         for k in 0..20usize {
             x = AsrTracker::step(&x, &self.moves[k.min(1usize)], &p);
             states[k] = AsrTrackerState::from_array(x);
         }
-        let slacks: [T; 80usize] = ::core::array::from_fn(|s| z[8usize + s]);
+        let slacks: [T; 80usize] = if false {
+            let z0 = self.nominal_point();
+            ::core::array::from_fn(|s| z0[8usize + s])
+        } else {
+            ::core::array::from_fn(|s| self.z[8usize + s])
+        };
+        let status = if converged {
+            ::mpc_runtime::mpc::Status::Converged
+        } else {
+            ::mpc_runtime::mpc::Status::MaxIterations
+        };
         Ok(AsrTrackerStep {
             input: AsrTrackerInput::from_array(self.moves[0]),
             moves: self.moves.map(AsrTrackerInput::from_array),
             states,
             slacks,
-            objective: solution.objective,
-            iterations: solution.iterations,
+            objective: Self::objective(state, &self.moves, reference, params),
+            iterations,
+            qp_iterations,
+            kkt_residual: kkt,
+            step_length,
             status,
-            max_row_violation: solution.max_row_violation,
-            operations: AsrTracker::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(
-                    88usize,
-                    82usize,
-                    solution.iterations,
-                    false,
-                ),
+            max_row_violation,
+            operations: iterations * AsrTracker::GENERATED_OPERATIONS
+                + ::mpc_runtime::qp::operations(88usize, 82usize, qp_iterations, false),
         })
     }
 }
@@ -6312,6 +6672,9 @@ pub struct AsrTrackerUnrolled<T = f64> {
     obs: [[T; 5usize]; 20usize],
     obs_jac: [[T; 0usize]; 20usize],
     offset: [T; 80usize],
+    z: [T; 88usize],
+    y_bounds: [T; 88usize],
+    y_rows: [T; 82usize],
 }
 ///The states of [`AsrTrackerUnrolled`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -6482,10 +6845,17 @@ pub struct AsrTrackerUnrolledStep<T = f64> {
     pub states: [AsrTrackerUnrolledState<T>; 20usize],
     /// The slacks of the soft bounds (bound, side, then stage order).
     pub slacks: [T; 80usize],
-    /// The QP's objective (the cost up to a constant).
+    /// The objective of the returned moves (the model simulated).
     pub objective: T,
-    /// QP working-set changes.
+    /// Linearisations solved as QPs: SQP iterations (1 in the other modes).
     pub iterations: usize,
+    /// QP working-set changes, over all iterations.
+    pub qp_iterations: usize,
+    /// The scaled KKT residual: at the returned moves for `sqp`, at the linearisation
+    /// point for the one-iteration modes.
+    pub kkt_residual: T,
+    /// The last line-search step (1 for a full step, and in the modes without one).
+    pub step_length: T,
     /// How the solve ended.
     pub status: ::mpc_runtime::mpc::Status,
     /// The largest violation of an increment row (0 when converged).
@@ -10488,8 +10858,9 @@ impl AsrTrackerUnrolled {
     pub fn new() -> Self {
         Self::default()
     }
-    /// Arithmetic operations per solve of the generated code (simulation,
-    /// linearisation, condensing, prediction), counted in the macro.
+    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+    /// derivatives, condensing) and one prediction, counted in the macro; an SQP
+    /// iteration repeats it.
     pub const GENERATED_OPERATIONS: usize = 70224usize;
     /// Whether the condensing code is unrolled over the stages (else a loop).
     pub const UNROLLED: bool = true;
@@ -10506,6 +10877,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for AsrTrackerUnrol
             obs: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 20usize],
             obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
             offset: [<T as ::mpc_runtime::Real>::ZERO; 80usize],
+            z: [<T as ::mpc_runtime::Real>::ZERO; 88usize],
+            y_bounds: [<T as ::mpc_runtime::Real>::ZERO; 88usize],
+            y_rows: [<T as ::mpc_runtime::Real>::ZERO; 82usize],
         };
         c.init();
         c
@@ -10606,43 +10980,48 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
     pub fn set_moves(&mut self, moves: &[AsrTrackerUnrolledInput<T>; 2usize]) {
         self.moves = moves.map(|m| m.to_array());
     }
-    /// The QP of the last solve (the generic path and the tests compare against it).
+    /// The QP of the last linearisation (the tests compare it with the witness's).
     pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 88usize, 82usize> {
         &self.qp
     }
-    ///Solves one step: simulates the model from `state` under the previous moves shifted by one stage, linearising along the way, condenses (unrolled), solves the QP (warm-started from the previous working set) and returns the moves. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    pub fn solve(
-        &mut self,
+    /// `Err` for a non-finite argument.
+    fn check(
         state: &AsrTrackerUnrolledState<T>,
         reference: &AsrTrackerUnrolledReference<T>,
         params: &AsrTrackerUnrolledParams<T>,
-    ) -> Result<AsrTrackerUnrolledStep<T>, ::mpc_runtime::mpc::SolveError> {
+    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
         use ::mpc_runtime::mpc::{Argument, SolveError};
         let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
-        let x0 = state.to_array();
-        if !finite(&x0) {
+        if !finite(&state.to_array()) {
             return Err(SolveError::NonFinite(Argument::State));
         }
-        let uref = reference.input.to_array();
-        if !reference.track.iter().all(|r| finite(r)) || !finite(&uref) {
+        if !reference.track.iter().all(|r| finite(r))
+            || !finite(&reference.input.to_array())
+        {
             return Err(SolveError::NonFinite(Argument::Reference));
         }
-        let uprev = reference.previous_input.to_array();
-        if !finite(&uprev) {
+        if !finite(&reference.previous_input.to_array()) {
             return Err(SolveError::NonFinite(Argument::PreviousInput));
         }
         if !params.is_finite() {
             return Err(SolveError::NonFinite(Argument::Params));
         }
+        Ok(())
+    }
+    /// Simulates and linearises the model along the nominal moves `self.ubar`,
+    /// evaluates the penalties, condenses, and sets the QP's bounds.
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    fn linearize_at(
+        &mut self,
+        state: &AsrTrackerUnrolledState<T>,
+        reference: &AsrTrackerUnrolledReference<T>,
+        params: &AsrTrackerUnrolledParams<T>,
+    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
         let p = params.scalars();
-        for j in 0..2usize {
-            let src = (j + 1).min(1usize);
-            for i in 0..4usize {
-                self.ubar[j * 4usize + i] = self.moves[src][i];
-            }
-        }
-        self.xbar[0] = x0;
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        self.xbar[0] = state.to_array();
         for k in 0..20usize {
             let m = k.min(1usize);
             let u: [T; 4usize] = ::core::array::from_fn(|i| self.ubar[m * 4usize + i]);
@@ -10657,7 +11036,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
             && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
             && self.obs_jac.iter().all(|r| finite(r));
         if !model_finite {
-            return Err(SolveError::ModelNonFinite);
+            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         {
             let c0: T = self.ubar[0usize];
@@ -22186,48 +22565,389 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
             self.qp.uba[r] = <T as ::mpc_runtime::Scalar>::constant(2.0)
                 - self.offset[r];
         }
-        let solution = self.solver.solve(&self.qp, ::mpc_runtime::qp::Start::Previous);
-        if let Some(e) = SolveError::from_qp(solution.status) {
-            return Err(e);
+        Ok(())
+    }
+    /// The QP's point for the nominal moves: the moves and the smallest slacks that
+    /// hold the soft rows (the violations).
+    fn nominal_point(&self) -> [T; 88usize] {
+        let mut z = [<T as ::mpc_runtime::Real>::ZERO; 88usize];
+        for c in 0..8usize {
+            z[c] = self.ubar[c];
         }
-        let status = if solution.status == ::mpc_runtime::qp::QpStatus::Solved {
-            ::mpc_runtime::mpc::Status::Converged
-        } else {
-            ::mpc_runtime::mpc::Status::MaxIterations
+        for r in 0..80usize {
+            let mut v = <T as ::mpc_runtime::Real>::ZERO;
+            for c in 0..8usize {
+                v += self.qp.a[r][c] * self.ubar[c];
+            }
+            let s = if ::mpc_runtime::Real::is_finite(self.qp.uba[r]) {
+                v - self.qp.uba[r]
+            } else {
+                self.qp.lba[r] - v
+            };
+            z[8usize + r] = ::mpc_runtime::Real::max(
+                s,
+                <T as ::mpc_runtime::Real>::ZERO,
+            );
+        }
+        z
+    }
+    /// The scaled KKT residual of the current linearisation's point (`nominal_point`)
+    /// with the multipliers `y_bounds`, `y_rows` (convention `Hz + g + y_b + A'y_r
+    /// = 0`): stationarity and complementarity over `max(1, |grad|)`, and the
+    /// violation of the increment rows. The QP models the objective exactly to first
+    /// order, so this is the problem's own KKT residual.
+    #[allow(clippy::all)]
+    fn kkt_residual(
+        &self,
+        z: &[T; 88usize],
+        y_bounds: &[T; 88usize],
+        y_rows: &[T; 82usize],
+    ) -> T {
+        let hz = self.qp.hessian_times(z);
+        let mut grad_norm = <T as ::mpc_runtime::Real>::ONE;
+        let mut stat = <T as ::mpc_runtime::Real>::ZERO;
+        let mut compl = <T as ::mpc_runtime::Real>::ZERO;
+        let mut primal = <T as ::mpc_runtime::Real>::ZERO;
+        for i in 0..88usize {
+            let gi = hz[i] + self.qp.g[i];
+            grad_norm = ::mpc_runtime::Real::max(
+                grad_norm,
+                ::mpc_runtime::Real::abs(gi),
+            );
+            let mut si = gi + y_bounds[i];
+            for r in 0..82usize {
+                si += self.qp.a[r][i] * y_rows[r];
+            }
+            stat = ::mpc_runtime::Real::max(stat, ::mpc_runtime::Real::abs(si));
+            let (lb, ub, y) = (self.qp.lb[i], self.qp.ub[i], y_bounds[i]);
+            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(ub)
+            {
+                compl = ::mpc_runtime::Real::max(
+                    compl,
+                    y
+                        * ::mpc_runtime::Real::max(
+                            ub - z[i],
+                            <T as ::mpc_runtime::Real>::ZERO,
+                        ),
+                );
+            }
+            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lb)
+            {
+                compl = ::mpc_runtime::Real::max(
+                    compl,
+                    -y
+                        * ::mpc_runtime::Real::max(
+                            z[i] - lb,
+                            <T as ::mpc_runtime::Real>::ZERO,
+                        ),
+                );
+            }
+            primal = ::mpc_runtime::Real::max(
+                primal,
+                ::mpc_runtime::Real::max(lb - z[i], z[i] - ub),
+            );
+        }
+        let mut values = [<T as ::mpc_runtime::Real>::ZERO; 82usize];
+        for r in 0..82usize {
+            for i in 0..88usize {
+                values[r] += self.qp.a[r][i] * z[i];
+            }
+            let (lo, hi, y, v) = (self.qp.lba[r], self.qp.uba[r], y_rows[r], values[r]);
+            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(hi)
+            {
+                compl = ::mpc_runtime::Real::max(
+                    compl,
+                    y
+                        * ::mpc_runtime::Real::max(
+                            hi - v,
+                            <T as ::mpc_runtime::Real>::ZERO,
+                        ),
+                );
+            }
+            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lo)
+            {
+                compl = ::mpc_runtime::Real::max(
+                    compl,
+                    -y
+                        * ::mpc_runtime::Real::max(
+                            v - lo,
+                            <T as ::mpc_runtime::Real>::ZERO,
+                        ),
+                );
+            }
+        }
+        for r in 80usize..82usize {
+            let (lo, hi, v) = (self.qp.lba[r], self.qp.uba[r], values[r]);
+            primal = ::mpc_runtime::Real::max(
+                primal,
+                ::mpc_runtime::Real::max(lo - v, v - hi),
+            );
+        }
+        ::mpc_runtime::Real::max(
+            ::mpc_runtime::Real::max(stat, compl) / grad_norm,
+            primal,
+        )
+    }
+    /// The objective of `moves` from `state`: the cost of the declared problem with
+    /// the model simulated, the soft bounds' slacks at their smallest (the
+    /// violations), and the penalties summed over their arrays' entries.
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    pub fn objective(
+        state: &AsrTrackerUnrolledState<T>,
+        moves: &[[T; 4usize]; 2usize],
+        reference: &AsrTrackerUnrolledReference<T>,
+        params: &AsrTrackerUnrolledParams<T>,
+    ) -> T {
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut x = state.to_array();
+        for k in 0..20usize {
+            x = AsrTrackerUnrolled::step(&x, &moves[k.min(1usize)], &p);
+            let (obs, _) = AsrTrackerUnrolled::observe(&x, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
+            let e = obs[1usize] - reference.track[k][1usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
+            let e = obs[2usize] - reference.track[k][2usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            let v = -p[0usize] - obs[3usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+            }
+            let v = obs[3usize] - p[0usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+            }
+            let v = <T as ::mpc_runtime::Scalar>::constant(-2.0) - obs[4usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+            }
+            let v = obs[4usize] - <T as ::mpc_runtime::Scalar>::constant(2.0);
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+            }
+            if k + 1 == 20usize {}
+        }
+        for j in 0..2usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+        }
+        for j in 0..2usize {
+            let e = moves[j][1usize] - uref[1usize];
+            let d = moves[j][1usize]
+                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+        }
+        for j in 0..2usize {
+            let e = moves[j][2usize] - uref[2usize];
+            let d = moves[j][2usize]
+                - if j == 0 { uprev[2usize] } else { moves[j - 1][2usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+        }
+        for j in 0..2usize {
+            let e = moves[j][3usize] - uref[3usize];
+            let d = moves[j][3usize]
+                - if j == 0 { uprev[3usize] } else { moves[j - 1][3usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+        }
+        cost
+    }
+    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+    /// where the objective is differentiable (a soft bound exactly at its limit takes
+    /// the side without its slack): one linearisation along `moves`.
+    pub fn objective_gradient(
+        &mut self,
+        state: &AsrTrackerUnrolledState<T>,
+        moves: &[[T; 4usize]; 2usize],
+        reference: &AsrTrackerUnrolledReference<T>,
+        params: &AsrTrackerUnrolledParams<T>,
+    ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
+        Self::check(state, reference, params)?;
+        for j in 0..2usize {
+            for i in 0..4usize {
+                self.ubar[j * 4usize + i] = moves[j][i];
+            }
+        }
+        self.linearize_at(state, reference, params)?;
+        let z = self.nominal_point();
+        let hz = self.qp.hessian_times(&z);
+        let mut grad: [T; 8usize] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
+        for r in 0..80usize {
+            let s = z[8usize + r];
+            if s > <T as ::mpc_runtime::Real>::ZERO {
+                let v = 8usize + r;
+                let weight = self.qp.g[v] + self.qp.h[v][v] * s;
+                let sign = -self.qp.a[r][v];
+                for c in 0..8usize {
+                    grad[c] += weight * sign * self.qp.a[r][c];
+                }
+            }
+        }
+        Ok(grad)
+    }
+    ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    pub fn solve(
+        &mut self,
+        state: &AsrTrackerUnrolledState<T>,
+        reference: &AsrTrackerUnrolledReference<T>,
+        params: &AsrTrackerUnrolledParams<T>,
+    ) -> Result<AsrTrackerUnrolledStep<T>, ::mpc_runtime::mpc::SolveError> {
+        use ::mpc_runtime::mpc::SolveError;
+        Self::check(state, reference, params)?;
+        for j in 0..2usize {
+            let src = (j + 1).min(1usize);
+            for i in 0..4usize {
+                self.ubar[j * 4usize + i] = self.moves[src][i];
+            }
+        }
+        self.linearize_at(state, reference, params)?;
+        let to_moves = |u: &[T; 8usize]| -> [[T; 4usize]; 2usize] {
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * 4usize + i]))
         };
-        let z = solution.z;
+        let mut merit = if false {
+            Self::objective(state, &to_moves(&self.ubar), reference, params)
+        } else {
+            <T as ::mpc_runtime::Real>::ZERO
+        };
+        let mut iterations = 0;
+        let mut qp_iterations = 0;
+        let mut step_length = <T as ::mpc_runtime::Real>::ONE;
+        let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
+        let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
+        let mut converged = false;
+        loop {
+            if false && iterations > 0 {
+                let z0 = self.nominal_point();
+                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
+                if kkt <= <T as ::mpc_runtime::Scalar>::constant(0.0) {
+                    converged = true;
+                    break;
+                }
+            }
+            if iterations == 1usize {
+                break;
+            }
+            let solution = self
+                .solver
+                .solve(&self.qp, ::mpc_runtime::qp::Start::Previous);
+            qp_iterations += solution.iterations;
+            if let Some(e) = SolveError::from_qp(solution.status) {
+                if iterations == 0 {
+                    return Err(e);
+                }
+                break;
+            }
+            let qp_converged = solution.status == ::mpc_runtime::qp::QpStatus::Solved;
+            max_row_violation = solution.max_row_violation;
+            self.z = solution.z;
+            self.y_bounds = solution.y_bounds;
+            self.y_rows = solution.y_rows;
+            let qp_objective = solution.objective;
+            iterations += 1;
+            if !false {
+                let z0 = self.nominal_point();
+                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
+                for c in 0..8usize {
+                    self.ubar[c] = self.z[c];
+                }
+                converged = qp_converged;
+                break;
+            }
+            let z0 = self.nominal_point();
+            let predicted = self.qp.objective(&z0) - qp_objective;
+            let small = T::from_f64(1e-12)
+                * (<T as ::mpc_runtime::Real>::ONE + ::mpc_runtime::Real::abs(merit));
+            let start = self.ubar;
+            let mut alpha = <T as ::mpc_runtime::Real>::ONE;
+            let mut trial = start;
+            let mut trial_merit = merit;
+            for _ in 0..30 {
+                for c in 0..8usize {
+                    trial[c] = start[c] + alpha * (self.z[c] - start[c]);
+                }
+                trial_merit = Self::objective(
+                    state,
+                    &to_moves(&trial),
+                    reference,
+                    params,
+                );
+                let enough = trial_merit
+                    <= merit - T::from_f64(1e-4) * alpha * predicted;
+                if enough || predicted <= small {
+                    break;
+                }
+                alpha = alpha * T::from_f64(0.5);
+            }
+            step_length = alpha;
+            self.ubar = trial;
+            merit = trial_merit;
+            if self.linearize_at(state, reference, params).is_err() {
+                return Err(SolveError::ModelNonFinite);
+            }
+        }
         for j in 0..2usize {
             for i in 0..4usize {
                 let v = j * 4usize + i;
                 self.moves[j][i] = ::mpc_runtime::Real::min(
-                    ::mpc_runtime::Real::max(z[v], self.qp.lb[v]),
+                    ::mpc_runtime::Real::max(self.ubar[v], self.qp.lb[v]),
                     self.qp.ub[v],
                 );
             }
         }
+        let x0 = state.to_array();
+        let p = params.scalars();
         let mut x = x0;
         let mut states = [AsrTrackerUnrolledState::from_array(x0); 20usize];
         for k in 0..20usize {
             x = AsrTrackerUnrolled::step(&x, &self.moves[k.min(1usize)], &p);
             states[k] = AsrTrackerUnrolledState::from_array(x);
         }
-        let slacks: [T; 80usize] = ::core::array::from_fn(|s| z[8usize + s]);
+        let slacks: [T; 80usize] = if false {
+            let z0 = self.nominal_point();
+            ::core::array::from_fn(|s| z0[8usize + s])
+        } else {
+            ::core::array::from_fn(|s| self.z[8usize + s])
+        };
+        let status = if converged {
+            ::mpc_runtime::mpc::Status::Converged
+        } else {
+            ::mpc_runtime::mpc::Status::MaxIterations
+        };
         Ok(AsrTrackerUnrolledStep {
             input: AsrTrackerUnrolledInput::from_array(self.moves[0]),
             moves: self.moves.map(AsrTrackerUnrolledInput::from_array),
             states,
             slacks,
-            objective: solution.objective,
-            iterations: solution.iterations,
+            objective: Self::objective(state, &self.moves, reference, params),
+            iterations,
+            qp_iterations,
+            kkt_residual: kkt,
+            step_length,
             status,
-            max_row_violation: solution.max_row_violation,
-            operations: AsrTrackerUnrolled::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(
-                    88usize,
-                    82usize,
-                    solution.iterations,
-                    false,
-                ),
+            max_row_violation,
+            operations: iterations * AsrTrackerUnrolled::GENERATED_OPERATIONS
+                + ::mpc_runtime::qp::operations(88usize, 82usize, qp_iterations, false),
         })
     }
 }

@@ -16,6 +16,9 @@ pub struct DoubleIntegrator<T = f64> {
     jac: [[T; 0usize]; 20usize],
     obs: [[T; 2usize]; 20usize],
     obs_jac: [[T; 0usize]; 20usize],
+    z: [T; 4usize],
+    y_bounds: [T; 4usize],
+    y_rows: [T; 0usize],
 }
 ///The states of [`DoubleIntegrator`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -127,10 +130,17 @@ pub struct DoubleIntegratorStep<T = f64> {
     pub states: [DoubleIntegratorState<T>; 20usize],
     /// The slacks of the soft bounds (bound, side, then stage order).
     pub slacks: [T; 0usize],
-    /// The QP's objective (the cost up to a constant).
+    /// The objective of the returned moves (the model simulated).
     pub objective: T,
-    /// QP working-set changes.
+    /// Linearisations solved as QPs: SQP iterations (1 in the other modes).
     pub iterations: usize,
+    /// QP working-set changes, over all iterations.
+    pub qp_iterations: usize,
+    /// The scaled KKT residual: at the returned moves for `sqp`, at the linearisation
+    /// point for the one-iteration modes.
+    pub kkt_residual: T,
+    /// The last line-search step (1 for a full step, and in the modes without one).
+    pub step_length: T,
     /// How the solve ended.
     pub status: ::mpc_runtime::mpc::Status,
     /// The largest violation of an increment row (0 when converged).
@@ -280,8 +290,9 @@ impl DoubleIntegrator {
     pub fn new() -> Self {
         Self::default()
     }
-    /// Arithmetic operations per solve of the generated code (simulation,
-    /// linearisation, condensing, prediction), counted in the macro.
+    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+    /// derivatives, condensing) and one prediction, counted in the macro; an SQP
+    /// iteration repeats it.
     pub const GENERATED_OPERATIONS: usize = 788usize;
     /// Whether the condensing code is unrolled over the stages (else a loop).
     pub const UNROLLED: bool = true;
@@ -314,6 +325,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for DoubleIntegrato
             jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
             obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
             obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
+            z: [<T as ::mpc_runtime::Real>::ZERO; 4usize],
+            y_bounds: [<T as ::mpc_runtime::Real>::ZERO; 4usize],
+            y_rows: [<T as ::mpc_runtime::Real>::ZERO; 0usize],
         };
         c.init();
         c
@@ -384,43 +398,48 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
     pub fn set_moves(&mut self, moves: &[DoubleIntegratorInput<T>; 4usize]) {
         self.moves = moves.map(|m| m.to_array());
     }
-    /// The QP of the last solve (the generic path and the tests compare against it).
+    /// The QP of the last linearisation (the tests compare it with the witness's).
     pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 4usize, 0usize> {
         &self.qp
     }
-    ///Solves one step: simulates the model from `state` under the previous moves shifted by one stage, condenses (unrolled), solves the QP (warm-started from the previous working set) and returns the moves. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    pub fn solve(
-        &mut self,
+    /// `Err` for a non-finite argument.
+    fn check(
         state: &DoubleIntegratorState<T>,
         reference: &DoubleIntegratorReference<T>,
         params: &DoubleIntegratorParams<T>,
-    ) -> Result<DoubleIntegratorStep<T>, ::mpc_runtime::mpc::SolveError> {
+    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
         use ::mpc_runtime::mpc::{Argument, SolveError};
         let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
-        let x0 = state.to_array();
-        if !finite(&x0) {
+        if !finite(&state.to_array()) {
             return Err(SolveError::NonFinite(Argument::State));
         }
-        let uref = reference.input.to_array();
-        if !reference.track.iter().all(|r| finite(r)) || !finite(&uref) {
+        if !reference.track.iter().all(|r| finite(r))
+            || !finite(&reference.input.to_array())
+        {
             return Err(SolveError::NonFinite(Argument::Reference));
         }
-        let uprev = reference.previous_input.to_array();
-        if !finite(&uprev) {
+        if !finite(&reference.previous_input.to_array()) {
             return Err(SolveError::NonFinite(Argument::PreviousInput));
         }
         if !params.is_finite() {
             return Err(SolveError::NonFinite(Argument::Params));
         }
+        Ok(())
+    }
+    /// Simulates and linearises the model along the nominal moves `self.ubar`,
+    /// evaluates the penalties, condenses, and sets the QP's bounds.
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    fn linearize_at(
+        &mut self,
+        state: &DoubleIntegratorState<T>,
+        reference: &DoubleIntegratorReference<T>,
+        params: &DoubleIntegratorParams<T>,
+    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
         let p = params.scalars();
-        for j in 0..4usize {
-            let src = (j + 1).min(3usize);
-            for i in 0..1usize {
-                self.ubar[j * 1usize + i] = self.moves[src][i];
-            }
-        }
-        self.xbar[0] = x0;
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        self.xbar[0] = state.to_array();
         for k in 0..20usize {
             let m = k.min(3usize);
             let u: [T; 1usize] = ::core::array::from_fn(|i| self.ubar[m * 1usize + i]);
@@ -434,7 +453,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
             && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
             && self.obs_jac.iter().all(|r| finite(r));
         if !model_finite {
-            return Err(SolveError::ModelNonFinite);
+            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         {
             let c0: T = self.ubar[0usize];
@@ -1245,50 +1264,346 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
                 self.qp.ub[j * 1usize + i] = hi[i];
             }
         }
-        let solution = self
-            .solver
-            .solve_factored(&self.qp, &self.factor, ::mpc_runtime::qp::Start::Previous);
-        if let Some(e) = SolveError::from_qp(solution.status) {
-            return Err(e);
+        Ok(())
+    }
+    /// The QP's point for the nominal moves: the moves and the smallest slacks that
+    /// hold the soft rows (the violations).
+    fn nominal_point(&self) -> [T; 4usize] {
+        let mut z = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+        for c in 0..4usize {
+            z[c] = self.ubar[c];
         }
-        let status = if solution.status == ::mpc_runtime::qp::QpStatus::Solved {
-            ::mpc_runtime::mpc::Status::Converged
-        } else {
-            ::mpc_runtime::mpc::Status::MaxIterations
+        for r in 0..0usize {
+            let mut v = <T as ::mpc_runtime::Real>::ZERO;
+            for c in 0..4usize {
+                v += self.qp.a[r][c] * self.ubar[c];
+            }
+            let s = if ::mpc_runtime::Real::is_finite(self.qp.uba[r]) {
+                v - self.qp.uba[r]
+            } else {
+                self.qp.lba[r] - v
+            };
+            z[4usize + r] = ::mpc_runtime::Real::max(
+                s,
+                <T as ::mpc_runtime::Real>::ZERO,
+            );
+        }
+        z
+    }
+    /// The scaled KKT residual of the current linearisation's point (`nominal_point`)
+    /// with the multipliers `y_bounds`, `y_rows` (convention `Hz + g + y_b + A'y_r
+    /// = 0`): stationarity and complementarity over `max(1, |grad|)`, and the
+    /// violation of the increment rows. The QP models the objective exactly to first
+    /// order, so this is the problem's own KKT residual.
+    #[allow(clippy::all)]
+    fn kkt_residual(
+        &self,
+        z: &[T; 4usize],
+        y_bounds: &[T; 4usize],
+        y_rows: &[T; 0usize],
+    ) -> T {
+        let hz = self.qp.hessian_times(z);
+        let mut grad_norm = <T as ::mpc_runtime::Real>::ONE;
+        let mut stat = <T as ::mpc_runtime::Real>::ZERO;
+        let mut compl = <T as ::mpc_runtime::Real>::ZERO;
+        let mut primal = <T as ::mpc_runtime::Real>::ZERO;
+        for i in 0..4usize {
+            let gi = hz[i] + self.qp.g[i];
+            grad_norm = ::mpc_runtime::Real::max(
+                grad_norm,
+                ::mpc_runtime::Real::abs(gi),
+            );
+            let mut si = gi + y_bounds[i];
+            for r in 0..0usize {
+                si += self.qp.a[r][i] * y_rows[r];
+            }
+            stat = ::mpc_runtime::Real::max(stat, ::mpc_runtime::Real::abs(si));
+            let (lb, ub, y) = (self.qp.lb[i], self.qp.ub[i], y_bounds[i]);
+            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(ub)
+            {
+                compl = ::mpc_runtime::Real::max(
+                    compl,
+                    y
+                        * ::mpc_runtime::Real::max(
+                            ub - z[i],
+                            <T as ::mpc_runtime::Real>::ZERO,
+                        ),
+                );
+            }
+            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lb)
+            {
+                compl = ::mpc_runtime::Real::max(
+                    compl,
+                    -y
+                        * ::mpc_runtime::Real::max(
+                            z[i] - lb,
+                            <T as ::mpc_runtime::Real>::ZERO,
+                        ),
+                );
+            }
+            primal = ::mpc_runtime::Real::max(
+                primal,
+                ::mpc_runtime::Real::max(lb - z[i], z[i] - ub),
+            );
+        }
+        let mut values = [<T as ::mpc_runtime::Real>::ZERO; 0usize];
+        for r in 0..0usize {
+            for i in 0..4usize {
+                values[r] += self.qp.a[r][i] * z[i];
+            }
+            let (lo, hi, y, v) = (self.qp.lba[r], self.qp.uba[r], y_rows[r], values[r]);
+            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(hi)
+            {
+                compl = ::mpc_runtime::Real::max(
+                    compl,
+                    y
+                        * ::mpc_runtime::Real::max(
+                            hi - v,
+                            <T as ::mpc_runtime::Real>::ZERO,
+                        ),
+                );
+            }
+            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lo)
+            {
+                compl = ::mpc_runtime::Real::max(
+                    compl,
+                    -y
+                        * ::mpc_runtime::Real::max(
+                            v - lo,
+                            <T as ::mpc_runtime::Real>::ZERO,
+                        ),
+                );
+            }
+        }
+        for r in 0usize..0usize {
+            let (lo, hi, v) = (self.qp.lba[r], self.qp.uba[r], values[r]);
+            primal = ::mpc_runtime::Real::max(
+                primal,
+                ::mpc_runtime::Real::max(lo - v, v - hi),
+            );
+        }
+        ::mpc_runtime::Real::max(
+            ::mpc_runtime::Real::max(stat, compl) / grad_norm,
+            primal,
+        )
+    }
+    /// The objective of `moves` from `state`: the cost of the declared problem with
+    /// the model simulated, the soft bounds' slacks at their smallest (the
+    /// violations), and the penalties summed over their arrays' entries.
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    pub fn objective(
+        state: &DoubleIntegratorState<T>,
+        moves: &[[T; 1usize]; 4usize],
+        reference: &DoubleIntegratorReference<T>,
+        params: &DoubleIntegratorParams<T>,
+    ) -> T {
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut x = state.to_array();
+        for k in 0..20usize {
+            x = DoubleIntegrator::step(&x, &moves[k.min(3usize)], &p);
+            let (obs, _) = DoubleIntegrator::observe(&x, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            let e = obs[1usize] - reference.track[k][1usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(1.0) * e * e;
+            if k + 1 == 20usize {
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += <T as ::mpc_runtime::Scalar>::constant(50.0) * e * e;
+            }
+        }
+        for j in 0..4usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+        }
+        cost
+    }
+    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+    /// where the objective is differentiable (a soft bound exactly at its limit takes
+    /// the side without its slack): one linearisation along `moves`.
+    pub fn objective_gradient(
+        &mut self,
+        state: &DoubleIntegratorState<T>,
+        moves: &[[T; 1usize]; 4usize],
+        reference: &DoubleIntegratorReference<T>,
+        params: &DoubleIntegratorParams<T>,
+    ) -> Result<[T; 4usize], ::mpc_runtime::mpc::SolveError> {
+        Self::check(state, reference, params)?;
+        for j in 0..4usize {
+            for i in 0..1usize {
+                self.ubar[j * 1usize + i] = moves[j][i];
+            }
+        }
+        self.linearize_at(state, reference, params)?;
+        let z = self.nominal_point();
+        let hz = self.qp.hessian_times(&z);
+        let mut grad: [T; 4usize] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
+        for r in 0..0usize {
+            let s = z[4usize + r];
+            if s > <T as ::mpc_runtime::Real>::ZERO {
+                let v = 4usize + r;
+                let weight = self.qp.g[v] + self.qp.h[v][v] * s;
+                let sign = -self.qp.a[r][v];
+                for c in 0..4usize {
+                    grad[c] += weight * sign * self.qp.a[r][c];
+                }
+            }
+        }
+        Ok(grad)
+    }
+    ///Solves one step: solves the QP of the linear model exactly. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    pub fn solve(
+        &mut self,
+        state: &DoubleIntegratorState<T>,
+        reference: &DoubleIntegratorReference<T>,
+        params: &DoubleIntegratorParams<T>,
+    ) -> Result<DoubleIntegratorStep<T>, ::mpc_runtime::mpc::SolveError> {
+        use ::mpc_runtime::mpc::SolveError;
+        Self::check(state, reference, params)?;
+        for j in 0..4usize {
+            let src = (j + 1).min(3usize);
+            for i in 0..1usize {
+                self.ubar[j * 1usize + i] = self.moves[src][i];
+            }
+        }
+        self.linearize_at(state, reference, params)?;
+        let to_moves = |u: &[T; 4usize]| -> [[T; 1usize]; 4usize] {
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * 1usize + i]))
         };
-        let z = solution.z;
+        let mut merit = if false {
+            Self::objective(state, &to_moves(&self.ubar), reference, params)
+        } else {
+            <T as ::mpc_runtime::Real>::ZERO
+        };
+        let mut iterations = 0;
+        let mut qp_iterations = 0;
+        let mut step_length = <T as ::mpc_runtime::Real>::ONE;
+        let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
+        let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
+        let mut converged = false;
+        loop {
+            if false && iterations > 0 {
+                let z0 = self.nominal_point();
+                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
+                if kkt <= <T as ::mpc_runtime::Scalar>::constant(0.0) {
+                    converged = true;
+                    break;
+                }
+            }
+            if iterations == 1usize {
+                break;
+            }
+            let solution = self
+                .solver
+                .solve_factored(
+                    &self.qp,
+                    &self.factor,
+                    ::mpc_runtime::qp::Start::Previous,
+                );
+            qp_iterations += solution.iterations;
+            if let Some(e) = SolveError::from_qp(solution.status) {
+                if iterations == 0 {
+                    return Err(e);
+                }
+                break;
+            }
+            let qp_converged = solution.status == ::mpc_runtime::qp::QpStatus::Solved;
+            max_row_violation = solution.max_row_violation;
+            self.z = solution.z;
+            self.y_bounds = solution.y_bounds;
+            self.y_rows = solution.y_rows;
+            let qp_objective = solution.objective;
+            iterations += 1;
+            if !false {
+                let z0 = self.nominal_point();
+                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
+                for c in 0..4usize {
+                    self.ubar[c] = self.z[c];
+                }
+                converged = qp_converged;
+                break;
+            }
+            let z0 = self.nominal_point();
+            let predicted = self.qp.objective(&z0) - qp_objective;
+            let small = T::from_f64(1e-12)
+                * (<T as ::mpc_runtime::Real>::ONE + ::mpc_runtime::Real::abs(merit));
+            let start = self.ubar;
+            let mut alpha = <T as ::mpc_runtime::Real>::ONE;
+            let mut trial = start;
+            let mut trial_merit = merit;
+            for _ in 0..30 {
+                for c in 0..4usize {
+                    trial[c] = start[c] + alpha * (self.z[c] - start[c]);
+                }
+                trial_merit = Self::objective(
+                    state,
+                    &to_moves(&trial),
+                    reference,
+                    params,
+                );
+                let enough = trial_merit
+                    <= merit - T::from_f64(1e-4) * alpha * predicted;
+                if enough || predicted <= small {
+                    break;
+                }
+                alpha = alpha * T::from_f64(0.5);
+            }
+            step_length = alpha;
+            self.ubar = trial;
+            merit = trial_merit;
+            if self.linearize_at(state, reference, params).is_err() {
+                return Err(SolveError::ModelNonFinite);
+            }
+        }
         for j in 0..4usize {
             for i in 0..1usize {
                 let v = j * 1usize + i;
                 self.moves[j][i] = ::mpc_runtime::Real::min(
-                    ::mpc_runtime::Real::max(z[v], self.qp.lb[v]),
+                    ::mpc_runtime::Real::max(self.ubar[v], self.qp.lb[v]),
                     self.qp.ub[v],
                 );
             }
         }
+        let x0 = state.to_array();
+        let p = params.scalars();
         let mut x = x0;
         let mut states = [DoubleIntegratorState::from_array(x0); 20usize];
         for k in 0..20usize {
             x = DoubleIntegrator::step(&x, &self.moves[k.min(3usize)], &p);
             states[k] = DoubleIntegratorState::from_array(x);
         }
-        let slacks: [T; 0usize] = ::core::array::from_fn(|s| z[4usize + s]);
+        let slacks: [T; 0usize] = if false {
+            let z0 = self.nominal_point();
+            ::core::array::from_fn(|s| z0[4usize + s])
+        } else {
+            ::core::array::from_fn(|s| self.z[4usize + s])
+        };
+        let status = if converged {
+            ::mpc_runtime::mpc::Status::Converged
+        } else {
+            ::mpc_runtime::mpc::Status::MaxIterations
+        };
         Ok(DoubleIntegratorStep {
             input: DoubleIntegratorInput::from_array(self.moves[0]),
             moves: self.moves.map(DoubleIntegratorInput::from_array),
             states,
             slacks,
-            objective: solution.objective,
-            iterations: solution.iterations,
+            objective: Self::objective(state, &self.moves, reference, params),
+            iterations,
+            qp_iterations,
+            kkt_residual: kkt,
+            step_length,
             status,
-            max_row_violation: solution.max_row_violation,
-            operations: DoubleIntegrator::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(
-                    4usize,
-                    0usize,
-                    solution.iterations,
-                    true,
-                ),
+            max_row_violation,
+            operations: iterations * DoubleIntegrator::GENERATED_OPERATIONS
+                + ::mpc_runtime::qp::operations(4usize, 0usize, qp_iterations, true),
         })
     }
 }

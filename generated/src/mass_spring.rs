@@ -17,6 +17,9 @@ pub struct MassSpring<T = f64> {
     obs: [[T; 3usize]; 15usize],
     obs_jac: [[T; 0usize]; 15usize],
     offset: [T; 45usize],
+    z: [T; 48usize],
+    y_bounds: [T; 48usize],
+    y_rows: [T; 45usize],
 }
 ///The states of [`MassSpring`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -134,10 +137,17 @@ pub struct MassSpringStep<T = f64> {
     pub states: [MassSpringState<T>; 15usize],
     /// The slacks of the soft bounds (bound, side, then stage order).
     pub slacks: [T; 45usize],
-    /// The QP's objective (the cost up to a constant).
+    /// The objective of the returned moves (the model simulated).
     pub objective: T,
-    /// QP working-set changes.
+    /// Linearisations solved as QPs: SQP iterations (1 in the other modes).
     pub iterations: usize,
+    /// QP working-set changes, over all iterations.
+    pub qp_iterations: usize,
+    /// The scaled KKT residual: at the returned moves for `sqp`, at the linearisation
+    /// point for the one-iteration modes.
+    pub kkt_residual: T,
+    /// The last line-search step (1 for a full step, and in the modes without one).
+    pub step_length: T,
     /// How the solve ended.
     pub status: ::mpc_runtime::mpc::Status,
     /// The largest violation of an increment row (0 when converged).
@@ -326,8 +336,9 @@ impl MassSpring {
     pub fn new() -> Self {
         Self::default()
     }
-    /// Arithmetic operations per solve of the generated code (simulation,
-    /// linearisation, condensing, prediction), counted in the macro.
+    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+    /// derivatives, condensing) and one prediction, counted in the macro; an SQP
+    /// iteration repeats it.
     pub const GENERATED_OPERATIONS: usize = 849usize;
     /// Whether the condensing code is unrolled over the stages (else a loop).
     pub const UNROLLED: bool = true;
@@ -2092,6 +2103,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for MassSpring<T> {
             obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
             obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
             offset: [<T as ::mpc_runtime::Real>::ZERO; 45usize],
+            z: [<T as ::mpc_runtime::Real>::ZERO; 48usize],
+            y_bounds: [<T as ::mpc_runtime::Real>::ZERO; 48usize],
+            y_rows: [<T as ::mpc_runtime::Real>::ZERO; 45usize],
         };
         c.init();
         c
@@ -2561,43 +2575,48 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
     pub fn set_moves(&mut self, moves: &[MassSpringInput<T>; 3usize]) {
         self.moves = moves.map(|m| m.to_array());
     }
-    /// The QP of the last solve (the generic path and the tests compare against it).
+    /// The QP of the last linearisation (the tests compare it with the witness's).
     pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 48usize, 45usize> {
         &self.qp
     }
-    ///Solves one step: simulates the model from `state` under the previous moves shifted by one stage, condenses (unrolled), solves the QP (warm-started from the previous working set) and returns the moves. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    pub fn solve(
-        &mut self,
+    /// `Err` for a non-finite argument.
+    fn check(
         state: &MassSpringState<T>,
         reference: &MassSpringReference<T>,
         params: &MassSpringParams<T>,
-    ) -> Result<MassSpringStep<T>, ::mpc_runtime::mpc::SolveError> {
+    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
         use ::mpc_runtime::mpc::{Argument, SolveError};
         let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
-        let x0 = state.to_array();
-        if !finite(&x0) {
+        if !finite(&state.to_array()) {
             return Err(SolveError::NonFinite(Argument::State));
         }
-        let uref = reference.input.to_array();
-        if !reference.track.iter().all(|r| finite(r)) || !finite(&uref) {
+        if !reference.track.iter().all(|r| finite(r))
+            || !finite(&reference.input.to_array())
+        {
             return Err(SolveError::NonFinite(Argument::Reference));
         }
-        let uprev = reference.previous_input.to_array();
-        if !finite(&uprev) {
+        if !finite(&reference.previous_input.to_array()) {
             return Err(SolveError::NonFinite(Argument::PreviousInput));
         }
         if !params.is_finite() {
             return Err(SolveError::NonFinite(Argument::Params));
         }
+        Ok(())
+    }
+    /// Simulates and linearises the model along the nominal moves `self.ubar`,
+    /// evaluates the penalties, condenses, and sets the QP's bounds.
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    fn linearize_at(
+        &mut self,
+        state: &MassSpringState<T>,
+        reference: &MassSpringReference<T>,
+        params: &MassSpringParams<T>,
+    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
         let p = params.scalars();
-        for j in 0..3usize {
-            let src = (j + 1).min(2usize);
-            for i in 0..1usize {
-                self.ubar[j * 1usize + i] = self.moves[src][i];
-            }
-        }
-        self.xbar[0] = x0;
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        self.xbar[0] = state.to_array();
         for k in 0..15usize {
             let m = k.min(2usize);
             let u: [T; 1usize] = ::core::array::from_fn(|i| self.ubar[m * 1usize + i]);
@@ -2611,7 +2630,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
             && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
             && self.obs_jac.iter().all(|r| finite(r));
         if !model_finite {
-            return Err(SolveError::ModelNonFinite);
+            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         {
             let c0: T = self.ubar[0usize];
@@ -3261,50 +3280,359 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
             self.qp.uba[r] = <T as ::mpc_runtime::Scalar>::constant(1.5)
                 - self.offset[r];
         }
-        let solution = self
-            .solver
-            .solve_factored(&self.qp, &self.factor, ::mpc_runtime::qp::Start::Previous);
-        if let Some(e) = SolveError::from_qp(solution.status) {
-            return Err(e);
+        Ok(())
+    }
+    /// The QP's point for the nominal moves: the moves and the smallest slacks that
+    /// hold the soft rows (the violations).
+    fn nominal_point(&self) -> [T; 48usize] {
+        let mut z = [<T as ::mpc_runtime::Real>::ZERO; 48usize];
+        for c in 0..3usize {
+            z[c] = self.ubar[c];
         }
-        let status = if solution.status == ::mpc_runtime::qp::QpStatus::Solved {
-            ::mpc_runtime::mpc::Status::Converged
-        } else {
-            ::mpc_runtime::mpc::Status::MaxIterations
+        for r in 0..45usize {
+            let mut v = <T as ::mpc_runtime::Real>::ZERO;
+            for c in 0..3usize {
+                v += self.qp.a[r][c] * self.ubar[c];
+            }
+            let s = if ::mpc_runtime::Real::is_finite(self.qp.uba[r]) {
+                v - self.qp.uba[r]
+            } else {
+                self.qp.lba[r] - v
+            };
+            z[3usize + r] = ::mpc_runtime::Real::max(
+                s,
+                <T as ::mpc_runtime::Real>::ZERO,
+            );
+        }
+        z
+    }
+    /// The scaled KKT residual of the current linearisation's point (`nominal_point`)
+    /// with the multipliers `y_bounds`, `y_rows` (convention `Hz + g + y_b + A'y_r
+    /// = 0`): stationarity and complementarity over `max(1, |grad|)`, and the
+    /// violation of the increment rows. The QP models the objective exactly to first
+    /// order, so this is the problem's own KKT residual.
+    #[allow(clippy::all)]
+    fn kkt_residual(
+        &self,
+        z: &[T; 48usize],
+        y_bounds: &[T; 48usize],
+        y_rows: &[T; 45usize],
+    ) -> T {
+        let hz = self.qp.hessian_times(z);
+        let mut grad_norm = <T as ::mpc_runtime::Real>::ONE;
+        let mut stat = <T as ::mpc_runtime::Real>::ZERO;
+        let mut compl = <T as ::mpc_runtime::Real>::ZERO;
+        let mut primal = <T as ::mpc_runtime::Real>::ZERO;
+        for i in 0..48usize {
+            let gi = hz[i] + self.qp.g[i];
+            grad_norm = ::mpc_runtime::Real::max(
+                grad_norm,
+                ::mpc_runtime::Real::abs(gi),
+            );
+            let mut si = gi + y_bounds[i];
+            for r in 0..45usize {
+                si += self.qp.a[r][i] * y_rows[r];
+            }
+            stat = ::mpc_runtime::Real::max(stat, ::mpc_runtime::Real::abs(si));
+            let (lb, ub, y) = (self.qp.lb[i], self.qp.ub[i], y_bounds[i]);
+            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(ub)
+            {
+                compl = ::mpc_runtime::Real::max(
+                    compl,
+                    y
+                        * ::mpc_runtime::Real::max(
+                            ub - z[i],
+                            <T as ::mpc_runtime::Real>::ZERO,
+                        ),
+                );
+            }
+            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lb)
+            {
+                compl = ::mpc_runtime::Real::max(
+                    compl,
+                    -y
+                        * ::mpc_runtime::Real::max(
+                            z[i] - lb,
+                            <T as ::mpc_runtime::Real>::ZERO,
+                        ),
+                );
+            }
+            primal = ::mpc_runtime::Real::max(
+                primal,
+                ::mpc_runtime::Real::max(lb - z[i], z[i] - ub),
+            );
+        }
+        let mut values = [<T as ::mpc_runtime::Real>::ZERO; 45usize];
+        for r in 0..45usize {
+            for i in 0..48usize {
+                values[r] += self.qp.a[r][i] * z[i];
+            }
+            let (lo, hi, y, v) = (self.qp.lba[r], self.qp.uba[r], y_rows[r], values[r]);
+            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(hi)
+            {
+                compl = ::mpc_runtime::Real::max(
+                    compl,
+                    y
+                        * ::mpc_runtime::Real::max(
+                            hi - v,
+                            <T as ::mpc_runtime::Real>::ZERO,
+                        ),
+                );
+            }
+            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lo)
+            {
+                compl = ::mpc_runtime::Real::max(
+                    compl,
+                    -y
+                        * ::mpc_runtime::Real::max(
+                            v - lo,
+                            <T as ::mpc_runtime::Real>::ZERO,
+                        ),
+                );
+            }
+        }
+        for r in 45usize..45usize {
+            let (lo, hi, v) = (self.qp.lba[r], self.qp.uba[r], values[r]);
+            primal = ::mpc_runtime::Real::max(
+                primal,
+                ::mpc_runtime::Real::max(lo - v, v - hi),
+            );
+        }
+        ::mpc_runtime::Real::max(
+            ::mpc_runtime::Real::max(stat, compl) / grad_norm,
+            primal,
+        )
+    }
+    /// The objective of `moves` from `state`: the cost of the declared problem with
+    /// the model simulated, the soft bounds' slacks at their smallest (the
+    /// violations), and the penalties summed over their arrays' entries.
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    pub fn objective(
+        state: &MassSpringState<T>,
+        moves: &[[T; 1usize]; 3usize],
+        reference: &MassSpringReference<T>,
+        params: &MassSpringParams<T>,
+    ) -> T {
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut x = state.to_array();
+        for k in 0..15usize {
+            x = MassSpring::step(&x, &moves[k.min(2usize)], &p);
+            let (obs, _) = MassSpring::observe(&x, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            let v = -p[1usize] - obs[1usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+            }
+            let v = obs[1usize] - p[1usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+            }
+            let v = obs[2usize] - <T as ::mpc_runtime::Scalar>::constant(1.5);
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(50.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(0.5) * v * v;
+            }
+            if k + 1 == 15usize {}
+        }
+        for j in 0..3usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.05) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.01) * d * d;
+        }
+        cost
+    }
+    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+    /// where the objective is differentiable (a soft bound exactly at its limit takes
+    /// the side without its slack): one linearisation along `moves`.
+    pub fn objective_gradient(
+        &mut self,
+        state: &MassSpringState<T>,
+        moves: &[[T; 1usize]; 3usize],
+        reference: &MassSpringReference<T>,
+        params: &MassSpringParams<T>,
+    ) -> Result<[T; 3usize], ::mpc_runtime::mpc::SolveError> {
+        Self::check(state, reference, params)?;
+        for j in 0..3usize {
+            for i in 0..1usize {
+                self.ubar[j * 1usize + i] = moves[j][i];
+            }
+        }
+        self.linearize_at(state, reference, params)?;
+        let z = self.nominal_point();
+        let hz = self.qp.hessian_times(&z);
+        let mut grad: [T; 3usize] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
+        for r in 0..45usize {
+            let s = z[3usize + r];
+            if s > <T as ::mpc_runtime::Real>::ZERO {
+                let v = 3usize + r;
+                let weight = self.qp.g[v] + self.qp.h[v][v] * s;
+                let sign = -self.qp.a[r][v];
+                for c in 0..3usize {
+                    grad[c] += weight * sign * self.qp.a[r][c];
+                }
+            }
+        }
+        Ok(grad)
+    }
+    ///Solves one step: solves the QP of the linear model exactly. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    pub fn solve(
+        &mut self,
+        state: &MassSpringState<T>,
+        reference: &MassSpringReference<T>,
+        params: &MassSpringParams<T>,
+    ) -> Result<MassSpringStep<T>, ::mpc_runtime::mpc::SolveError> {
+        use ::mpc_runtime::mpc::SolveError;
+        Self::check(state, reference, params)?;
+        for j in 0..3usize {
+            let src = (j + 1).min(2usize);
+            for i in 0..1usize {
+                self.ubar[j * 1usize + i] = self.moves[src][i];
+            }
+        }
+        self.linearize_at(state, reference, params)?;
+        let to_moves = |u: &[T; 3usize]| -> [[T; 1usize]; 3usize] {
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * 1usize + i]))
         };
-        let z = solution.z;
+        let mut merit = if false {
+            Self::objective(state, &to_moves(&self.ubar), reference, params)
+        } else {
+            <T as ::mpc_runtime::Real>::ZERO
+        };
+        let mut iterations = 0;
+        let mut qp_iterations = 0;
+        let mut step_length = <T as ::mpc_runtime::Real>::ONE;
+        let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
+        let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
+        let mut converged = false;
+        loop {
+            if false && iterations > 0 {
+                let z0 = self.nominal_point();
+                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
+                if kkt <= <T as ::mpc_runtime::Scalar>::constant(0.0) {
+                    converged = true;
+                    break;
+                }
+            }
+            if iterations == 1usize {
+                break;
+            }
+            let solution = self
+                .solver
+                .solve_factored(
+                    &self.qp,
+                    &self.factor,
+                    ::mpc_runtime::qp::Start::Previous,
+                );
+            qp_iterations += solution.iterations;
+            if let Some(e) = SolveError::from_qp(solution.status) {
+                if iterations == 0 {
+                    return Err(e);
+                }
+                break;
+            }
+            let qp_converged = solution.status == ::mpc_runtime::qp::QpStatus::Solved;
+            max_row_violation = solution.max_row_violation;
+            self.z = solution.z;
+            self.y_bounds = solution.y_bounds;
+            self.y_rows = solution.y_rows;
+            let qp_objective = solution.objective;
+            iterations += 1;
+            if !false {
+                let z0 = self.nominal_point();
+                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
+                for c in 0..3usize {
+                    self.ubar[c] = self.z[c];
+                }
+                converged = qp_converged;
+                break;
+            }
+            let z0 = self.nominal_point();
+            let predicted = self.qp.objective(&z0) - qp_objective;
+            let small = T::from_f64(1e-12)
+                * (<T as ::mpc_runtime::Real>::ONE + ::mpc_runtime::Real::abs(merit));
+            let start = self.ubar;
+            let mut alpha = <T as ::mpc_runtime::Real>::ONE;
+            let mut trial = start;
+            let mut trial_merit = merit;
+            for _ in 0..30 {
+                for c in 0..3usize {
+                    trial[c] = start[c] + alpha * (self.z[c] - start[c]);
+                }
+                trial_merit = Self::objective(
+                    state,
+                    &to_moves(&trial),
+                    reference,
+                    params,
+                );
+                let enough = trial_merit
+                    <= merit - T::from_f64(1e-4) * alpha * predicted;
+                if enough || predicted <= small {
+                    break;
+                }
+                alpha = alpha * T::from_f64(0.5);
+            }
+            step_length = alpha;
+            self.ubar = trial;
+            merit = trial_merit;
+            if self.linearize_at(state, reference, params).is_err() {
+                return Err(SolveError::ModelNonFinite);
+            }
+        }
         for j in 0..3usize {
             for i in 0..1usize {
                 let v = j * 1usize + i;
                 self.moves[j][i] = ::mpc_runtime::Real::min(
-                    ::mpc_runtime::Real::max(z[v], self.qp.lb[v]),
+                    ::mpc_runtime::Real::max(self.ubar[v], self.qp.lb[v]),
                     self.qp.ub[v],
                 );
             }
         }
+        let x0 = state.to_array();
+        let p = params.scalars();
         let mut x = x0;
         let mut states = [MassSpringState::from_array(x0); 15usize];
         for k in 0..15usize {
             x = MassSpring::step(&x, &self.moves[k.min(2usize)], &p);
             states[k] = MassSpringState::from_array(x);
         }
-        let slacks: [T; 45usize] = ::core::array::from_fn(|s| z[3usize + s]);
+        let slacks: [T; 45usize] = if false {
+            let z0 = self.nominal_point();
+            ::core::array::from_fn(|s| z0[3usize + s])
+        } else {
+            ::core::array::from_fn(|s| self.z[3usize + s])
+        };
+        let status = if converged {
+            ::mpc_runtime::mpc::Status::Converged
+        } else {
+            ::mpc_runtime::mpc::Status::MaxIterations
+        };
         Ok(MassSpringStep {
             input: MassSpringInput::from_array(self.moves[0]),
             moves: self.moves.map(MassSpringInput::from_array),
             states,
             slacks,
-            objective: solution.objective,
-            iterations: solution.iterations,
+            objective: Self::objective(state, &self.moves, reference, params),
+            iterations,
+            qp_iterations,
+            kkt_residual: kkt,
+            step_length,
             status,
-            max_row_violation: solution.max_row_violation,
-            operations: MassSpring::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(
-                    48usize,
-                    45usize,
-                    solution.iterations,
-                    true,
-                ),
+            max_row_violation,
+            operations: iterations * MassSpring::GENERATED_OPERATIONS
+                + ::mpc_runtime::qp::operations(48usize, 45usize, qp_iterations, true),
         })
     }
 }

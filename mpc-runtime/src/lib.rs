@@ -17,6 +17,7 @@
 extern crate std;
 
 pub mod mpc;
+pub mod psd;
 pub mod qp;
 mod real;
 mod scalar;

@@ -76,7 +76,8 @@ fn full_specification_parses() {
                 );
                 kinds.push("horizon");
             }
-            Section::Cost(_, terms) => {
+            Section::Cost(_, terms, penalties) => {
+                assert!(penalties.is_empty());
                 assert_eq!(terms.len(), 3);
                 assert_eq!(terms[0].kind, "track");
                 assert_eq!(terms[0].targets.as_ref().unwrap().len(), 3);
@@ -142,13 +143,19 @@ fn value(e: &Expr) -> f64 {
             "sqrt" => value(&args[0]).sqrt(),
             other => panic!("unknown {other}"),
         },
+        // An array entry's field: `o.r = 0.5`.
+        Expr::Field(o, f) => match (o.to_string().as_str(), f.to_string().as_str()) {
+            ("o", "r") => 0.5,
+            other => panic!("unknown field {other:?}"),
+        },
     }
 }
 
 #[test]
 fn expressions_keep_mathematical_precedence() {
-    let cases: [(TokenStream, f64); 8] = [
+    let cases: [(TokenStream, f64); 9] = [
         (quote!(1 + x * y), 7.0),
+        (quote!(x * o.r ^ 2 + 1), 1.5),
         (quote!((x - 1) ^ 2 + (y - 1) ^ 2), 5.0),
         (quote!(-x ^ 2), -4.0),
         (quote!(x ^ -1 * 4), 2.0),

@@ -196,6 +196,23 @@ pub struct Jacobians {
     pub observed: Vec<Id>,
     /// `d observed / d x`, row-major (`observed x ns`).
     pub observed_dx: Vec<Id>,
+    /// The penalties' derivatives in their arguments.
+    pub penalties: Vec<PenaltyDerivatives>,
+}
+
+/// A penalty's value, gradient and Hessian in its arguments: the states it depends on.
+#[derive(Clone, Debug)]
+pub struct PenaltyDerivatives {
+    /// The value.
+    pub value: Id,
+    /// The states it depends on (by index), in order.
+    pub args: Vec<usize>,
+    /// `d phi / d x_args`.
+    pub grad: Vec<Id>,
+    /// `d2 phi / d x_args2`, packed lower triangle.
+    pub hess: Vec<Id>,
+    /// The graph inputs of its array entry's fields.
+    pub fields: Vec<Id>,
 }
 
 impl Jacobians {
@@ -226,10 +243,39 @@ impl Jacobians {
             .into_iter()
             .flatten()
             .collect();
+        let penalties = lowered
+            .penalties
+            .iter()
+            .map(|(value, fields)| {
+                let all: Vec<Id> = g.jacobian(&[*value], &lowered.states).remove(0);
+                let args: Vec<usize> = (0..ns)
+                    .filter(|i| g.as_constant(all[*i]) != Some(0.0))
+                    .collect();
+                let grad: Vec<Id> = args.iter().map(|i| all[*i]).collect();
+                let mut hess = Vec::new();
+                for (a, ga) in grad.iter().enumerate() {
+                    let row = g
+                        .jacobian(
+                            &[*ga],
+                            &args.iter().map(|i| lowered.states[*i]).collect::<Vec<_>>(),
+                        )
+                        .remove(0);
+                    hess.extend_from_slice(&row[..=a]);
+                }
+                PenaltyDerivatives {
+                    value: *value,
+                    args,
+                    grad,
+                    hess,
+                    fields: fields.clone(),
+                }
+            })
+            .collect();
         Jacobians {
             dynamics,
             observed,
             observed_dx,
+            penalties,
         }
     }
 }
@@ -274,6 +320,9 @@ pub struct StageInputs {
     pub applies: Vec<Id>,
     /// Whether this is the last stage (the terminal terms apply).
     pub terminal: bool,
+    /// Per penalty: its arguments (state indices), its clipped Hessian (packed) and its
+    /// gradient at `xbar_{k+1}`, summed over the array's entries.
+    pub penalties: Vec<(Vec<usize>, Vec<Id>, Vec<Id>)>,
 }
 
 /// The running state of the condensing: sensitivities and sums.
@@ -418,6 +467,65 @@ impl<'a> Condenser<'a> {
                 for q in 0..=p {
                     let hpq = g.mul(wp, row[q]);
                     h[lower_index(p, q)] = g.add(h[lower_index(p, q)], hpq);
+                }
+            }
+        }
+        // Penalties, by generalised Gauss-Newton: with G = d x_args / d U = the rows of S
+        // for the arguments, P = [Hess phi]_+ and the gradient q, phi adds G'PG to H and
+        // G'(q - P G ubar) to g.
+        for (args, hess, q) in &input.penalties {
+            let na = args.len();
+            let p = |i: usize, j: usize| hess[lower_index(i.max(j), i.min(j))];
+            let rows_a: Vec<&[Id]> = args.iter().map(|i| &sens[i * nuc..(i + 1) * nuc]).collect();
+            // v = G ubar, w = q - P v.
+            let v: Vec<Id> = rows_a
+                .iter()
+                .map(|row| {
+                    let mut acc = g.constant(0.0);
+                    for c in 0..nuc {
+                        let t = g.mul(row[c], self.ubar[c]);
+                        acc = g.add(acc, t);
+                    }
+                    acc
+                })
+                .collect();
+            let w: Vec<Id> = (0..na)
+                .map(|i| {
+                    let mut acc = q[i];
+                    for j in 0..na {
+                        let t = g.mul(p(i, j), v[j]);
+                        acc = g.sub(acc, t);
+                    }
+                    acc
+                })
+                .collect();
+            // PG, column by column.
+            let pg: Vec<Vec<Id>> = (0..na)
+                .map(|i| {
+                    (0..nuc)
+                        .map(|c| {
+                            let mut acc = g.constant(0.0);
+                            for j in 0..na {
+                                let t = g.mul(p(i, j), rows_a[j][c]);
+                                acc = g.add(acc, t);
+                            }
+                            acc
+                        })
+                        .collect()
+                })
+                .collect();
+            for a in 0..nuc {
+                for i in 0..na {
+                    let t = g.mul(rows_a[i][a], w[i]);
+                    grad[a] = g.add(grad[a], t);
+                }
+                for b in 0..=a {
+                    let mut acc = h[lower_index(a, b)];
+                    for i in 0..na {
+                        let t = g.mul(rows_a[i][a], pg[i][b]);
+                        acc = g.add(acc, t);
+                    }
+                    h[lower_index(a, b)] = acc;
                 }
             }
         }

@@ -21,10 +21,13 @@ pub fn controller(model: &Model) -> syn::Result<TokenStream> {
     let mut lowered = model.lower();
     let layout = Layout::new(model);
     let jacobians = Jacobians::new(&mut lowered, &layout);
-    if let Mode::Sqp { .. } = model.mode {
+    if model.mode == Mode::Qp
+        && let Some(p) = model.penalties.first()
+    {
         return Err(syn::Error::new(
-            model.mode_span,
-            "`sqp` is not available yet: use `solver ltv;` (one linearisation per call)",
+            p.span,
+            "a penalty makes the problem nonlinear: use `solver sqp(max_iter = .., tol = ..);` \
+             or `solver rti;`",
         ));
     }
     let functions = ModelFunctions::new(model, &lowered, &jacobians);
@@ -129,25 +132,52 @@ pub struct ModelFunctions {
     pub observe: StraightLine,
     /// Scalar run-time parameters.
     pub params: usize,
+    /// Per penalty: its code (value, gradient, packed Hessian), arguments, the array it
+    /// sums over and its entry's field count.
+    pub penalties: Vec<PenaltyFunction>,
+}
+
+/// One penalty's emitted function and shape.
+pub struct PenaltyFunction {
+    /// Value, gradient and packed Hessian, as code.
+    pub code: StraightLine,
+    /// The states it depends on.
+    pub args: Vec<usize>,
+    /// The run-time array it sums over (its index among the arrays and its field name).
+    pub array: Option<(usize, syn::Ident)>,
+    /// Fields of an entry.
+    pub fields: usize,
 }
 
 impl ModelFunctions {
     fn new(model: &Model, lowered: &Lowered, jac: &Jacobians) -> ModelFunctions {
         let g = &lowered.graph;
-        let (ns, nu) = (model.states.len(), model.inputs.len());
+        let (ns, nu, np) = (
+            model.states.len(),
+            model.inputs.len(),
+            lowered.runtime.len(),
+        );
         let s = quote!(S);
-        let arg = move |k: u32| {
-            let k = k as usize;
-            if k < ns {
-                quote!(x[#k])
-            } else if k < ns + nu {
-                let k = k - ns;
-                quote!(u[#k])
-            } else {
-                let k = k - ns - nu;
-                quote!(p[#k])
+        // Graph inputs: the states, the inputs, the scalar parameters, then the penalties'
+        // entry fields (from `first_field` on for the penalty being emitted).
+        let arg_from = move |first_field: usize| {
+            move |k: u32| {
+                let k = k as usize;
+                if k < ns {
+                    quote!(x[#k])
+                } else if k < ns + nu {
+                    let k = k - ns;
+                    quote!(u[#k])
+                } else if k < ns + nu + np {
+                    let k = k - ns - nu;
+                    quote!(p[#k])
+                } else {
+                    let k = k - first_field;
+                    quote!(e[#k])
+                }
             }
         };
+        let arg = arg_from(0);
         let jacobian = classify(g, &jac.dynamics);
         let observe_jacobian = classify(g, &jac.observed_dx);
         let lin_outputs: Vec<_> = lowered.next.iter().chain(&jacobian.1).copied().collect();
@@ -163,6 +193,24 @@ impl ModelFunctions {
             outputs: straight_line(g, &lowered.outputs, &s, "t", &arg),
             linearize: straight_line(g, &lin_outputs, &s, "t", &arg),
             observe: straight_line(g, &obs_outputs, &s, "t", &arg),
+            penalties: jac
+                .penalties
+                .iter()
+                .zip(&model.penalties)
+                .map(|(d, p)| {
+                    let first = d.fields.first().map_or(0, |f| f.index());
+                    let outputs: Vec<_> = std::iter::once(d.value)
+                        .chain(d.grad.iter().copied())
+                        .chain(d.hess.iter().copied())
+                        .collect();
+                    PenaltyFunction {
+                        code: straight_line(g, &outputs, &s, "t", &arg_from(first)),
+                        args: d.args.clone(),
+                        array: p.over.clone(),
+                        fields: d.fields.len(),
+                    }
+                })
+                .collect(),
             jacobian,
             observe_jacobian,
             params: lowered.runtime.len(),
@@ -216,7 +264,31 @@ impl ModelFunctions {
              {noj} non-constant entries of their Jacobian in the states."
         );
         let allow = quote!(#[allow(unused_variables, clippy::all)]);
+        let penalties = self.penalties.iter().enumerate().map(|(j, pf)| {
+            let fname = format_ident!("penalty{}", j);
+            let (na, nf) = (pf.args.len(), pf.fields);
+            let nh = na * (na + 1) / 2;
+            let b = &pf.code.body;
+            let v = &pf.code.values;
+            let (value, grad, hess) = (&v[0], &v[1..1 + na], &v[1 + na..]);
+            let args: Vec<String> = pf.args.iter().map(|i| model.states[*i].to_string()).collect();
+            let doc = format!(
+                "Penalty {j} at a state (and an entry of its array): its value, its gradient in \
+                 its arguments `({})` and their Hessian (packed lower triangle).",
+                args.join(", ")
+            );
+            quote! {
+                #[doc = #doc]
+                #allow
+                pub fn #fname<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np], e: &[S; #nf]) -> (S, [S; #na], [S; #nh]) {
+                    #b
+                    (#value, [ #( #grad ),* ], [ #( #hess ),* ])
+                }
+            }
+        });
         quote! {
+            #( #penalties )*
+
             #[doc = #rhs_doc]
             #allow
             pub fn dynamics<S: ::mpc_runtime::Scalar>(x: &[S; #ns], u: &[S; #nu], p: &[S; #np]) -> [S; #ns] #rhs

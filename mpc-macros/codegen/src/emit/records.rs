@@ -220,10 +220,17 @@ pub fn records(model: &Model, layout: &Layout) -> TokenStream {
             pub states: [#state<T>; #npred],
             /// The slacks of the soft bounds (bound, side, then stage order).
             pub slacks: [T; #nsl],
-            /// The QP's objective (the cost up to a constant).
+            /// The objective of the returned moves (the model simulated).
             pub objective: T,
-            /// QP working-set changes.
+            /// Linearisations solved as QPs: SQP iterations (1 in the other modes).
             pub iterations: usize,
+            /// QP working-set changes, over all iterations.
+            pub qp_iterations: usize,
+            /// The scaled KKT residual: at the returned moves for `sqp`, at the linearisation
+            /// point for the one-iteration modes.
+            pub kkt_residual: T,
+            /// The last line-search step (1 for a full step, and in the modes without one).
+            pub step_length: T,
             /// How the solve ended.
             pub status: ::mpc_runtime::mpc::Status,
             /// The largest violation of an increment row (0 when converged).

@@ -64,6 +64,9 @@ enum Source {
     H(usize, usize),
     G(usize),
     Applies(usize),
+    /// Penalty `j`'s clipped Hessian entry / gradient entry at a stage.
+    PenH(Stage, usize, usize),
+    PenG(Stage, usize, usize),
 }
 
 /// A condensing graph and where its placeholders come from.
@@ -124,6 +127,21 @@ impl<'a> Graph<'a> {
         let reference = (0..l.reference.len())
             .map(|c| self.input(Source::Ref(stage, c)))
             .collect();
+        let penalties = f
+            .penalties
+            .iter()
+            .enumerate()
+            .map(|(j, pf)| {
+                let na = pf.args.len();
+                let hess = (0..na * (na + 1) / 2)
+                    .map(|i| self.input(Source::PenH(stage, j, i)))
+                    .collect();
+                let grad = (0..na)
+                    .map(|i| self.input(Source::PenG(stage, j, i)))
+                    .collect();
+                (pf.args.clone(), hess, grad)
+            })
+            .collect();
         StageInputs {
             dynamics,
             observed,
@@ -131,6 +149,7 @@ impl<'a> Graph<'a> {
             reference,
             applies,
             terminal,
+            penalties,
         }
     }
 
@@ -151,6 +170,14 @@ impl<'a> Graph<'a> {
             Source::H(a, b) => quote!(self.hsum[#a][#b]),
             Source::G(a) => quote!(self.gsum[#a]),
             Source::Applies(j) => quote!(if k.min(#last) == #j { #one } else { #zero }),
+            Source::PenH(s, j, i) => {
+                let f = format_ident!("pen{}_h", j);
+                quote!(self.#f[#s][#i])
+            }
+            Source::PenG(s, j, i) => {
+                let f = format_ident!("pen{}_g", j);
+                quote!(self.#f[#s][#i])
+            }
         }
     }
 }
@@ -452,6 +479,19 @@ fn inverse_factor(h: &[Vec<f64>]) -> Option<Vec<Vec<f64>>> {
     )
 }
 
+/// The name of run-time array `k` (among the arrays): its field in the params record.
+fn array_name(model: &Model, k: usize) -> syn::Ident {
+    model
+        .runtime
+        .iter()
+        .filter_map(|r| match r {
+            crate::model::Runtime::Array { name, .. } => Some(name.clone()),
+            crate::model::Runtime::Scalar(_) => None,
+        })
+        .nth(k)
+        .expect("validated array")
+}
+
 fn limit_expr(l: &Limit) -> Option<TokenStream> {
     match *l {
         Limit::None => None,
@@ -562,7 +602,8 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
         ),
     };
 
-    // Simulation (and linearisation) along the nominal moves.
+    // Simulation (and linearisation) along the nominal moves, with the penalties' clipped
+    // Hessians and gradients summed over their arrays' entries at each predicted state.
     let simulate = if qp_mode {
         quote!(let next = #name::step(&self.xbar[k], &u, &p);)
     } else {
@@ -571,11 +612,53 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
             self.jac[k] = jac;
         }
     };
+    let mut penalty_fields = TokenStream::new();
+    let mut penalty_init = TokenStream::new();
+    let mut penalty_stage = TokenStream::new();
+    let mut penalty_finite = TokenStream::new();
+    let mut penalty_cost = TokenStream::new();
+    for (j, pf) in f.penalties.iter().enumerate() {
+        let (fh, fg) = (format_ident!("pen{}_h", j), format_ident!("pen{}_g", j));
+        let fname = format_ident!("penalty{}", j);
+        let na = pf.args.len();
+        let nh = na * (na + 1) / 2;
+        penalty_fields.extend(quote!(#fh: [[T; #nh]; #np], #fg: [[T; #na]; #np],));
+        penalty_init.extend(quote!(#fh: [[#zero; #nh]; #np], #fg: [[#zero; #na]; #np],));
+        let entries = match &pf.array {
+            Some((k, _)) => {
+                let field = array_name(model, *k);
+                quote!(params.#field.as_slice().iter().map(|e| e.to_array()))
+            }
+            None => quote!(::core::iter::once([#zero; 0])),
+        };
+        penalty_stage.extend(quote! {
+            let mut h = [#zero; #nh];
+            let mut g = [#zero; #na];
+            for e in #entries {
+                let (_, grad, hess) = #name::#fname(&next, &p, &e);
+                let hess = #rt::psd::clip_psd::<T, #na, #nh>(&hess);
+                for i in 0..#nh { h[i] += hess[i]; }
+                for i in 0..#na { g[i] += grad[i]; }
+            }
+            self.#fh[k] = h;
+            self.#fg[k] = g;
+        });
+        penalty_finite.extend(
+            quote!(&& self.#fh.iter().all(|r| finite(r)) && self.#fg.iter().all(|r| finite(r))),
+        );
+        penalty_cost.extend(quote! {
+            for e in #entries {
+                cost += #name::#fname(&x, &p, &e).0;
+            }
+        });
+    }
+    let penalty_ops: usize = f.penalties.iter().map(|pf| pf.code.operations).sum();
     let per_stage_model_ops = if qp_mode {
         f.step.operations
     } else {
         f.linearize.operations
-    } + f.observe.operations;
+    } + f.observe.operations
+        + penalty_ops;
 
     // Bounds.
     let mut bounds = TokenStream::new();
@@ -628,6 +711,58 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
         });
     }
 
+    // The objective of the moves, the model simulated: what the SQP's line search
+    // decreases and what the QP models at its linearisation point.
+    let mut stage_cost = TokenStream::new();
+    let term_cost = |t: &crate::condense::Term| {
+        let (o, c) = (t.observed, t.column);
+        let w = constant(&quote!(T), t.weight);
+        quote! {
+            let e = obs[#o] - reference.track[k][#c];
+            cost += #w * e * e;
+        }
+    };
+    for t in &layout.track {
+        stage_cost.extend(term_cost(t));
+    }
+    let terminal_cost: TokenStream = layout.terminal.iter().map(term_cost).collect();
+    for side in &layout.soft {
+        let o = side.observed;
+        let Some(limit) = limit_expr(&side.limit) else {
+            continue;
+        };
+        let viol = if side.upper {
+            quote!(obs[#o] - #limit)
+        } else {
+            quote!(#limit - obs[#o])
+        };
+        let (w, rho) = (
+            constant(&quote!(T), side.weight),
+            constant(&quote!(T), side.weight * mpc_runtime::mpc::SOFT_L2_PER_L1),
+        );
+        stage_cost.extend(quote! {
+            let v = #viol;
+            if v > #zero {
+                cost += #w * v + #rho * v * v;
+            }
+        });
+    }
+    let move_cost: TokenStream = (0..nu)
+        .map(|i| {
+            let (r, w) = (
+                constant(&quote!(T), layout.input_weight[i]),
+                constant(&quote!(T), layout.rate_weight[i]),
+            );
+            quote! {
+                for j in 0..#nc {
+                    let e = moves[j][#i] - uref[#i];
+                    let d = moves[j][#i] - if j == 0 { uprev[#i] } else { moves[j - 1][#i] };
+                    cost += #r * e * e + #w * d * d;
+                }
+            }
+        })
+        .collect();
+
     let state = type_name(model, "State");
     let input = type_name(model, "Input");
     let params = type_name(model, "Params");
@@ -642,16 +777,20 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
     } else {
         "looped over the stages"
     };
+    let (max_iter, tol, line_search) = match model.mode {
+        Mode::Sqp { max_iter, tol } => (max_iter, tol, true),
+        _ => (1, 0.0, false),
+    };
+    let tol = constant(&quote!(T), tol);
+    let how = match model.mode {
+        Mode::Qp => "solves the QP of the linear model exactly".to_string(),
+        Mode::Ltv | Mode::Rti => "linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration)".to_string(),
+        Mode::Sqp { max_iter, .. } => format!("runs up to {max_iter} SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance"),
+    };
     let solve_doc = format!(
-        "Solves one step: simulates the model from `state` under the previous moves shifted \
-         by one stage{}, condenses ({loop_note}), solves the QP (warm-started from the \
-         previous working set) and returns the moves. Allocates nothing and never panics: \
-         an unusable argument or outcome is an `Err`, and leaves the controller as it was.",
-        if qp_mode {
-            ""
-        } else {
-            ", linearising along the way"
-        }
+        "Solves one step: {how}. The condensing is {loop_note}; each QP starts warm from the \
+         previous working set. Allocates nothing and never panics: an unusable argument or \
+         outcome is an `Err`, and leaves the controller as it was."
     );
     let (offset_field, offset_init) = if nsoft > 0 {
         (
@@ -679,8 +818,12 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
         jac: [[T; #nj]; #np],
         obs: [[T; #no]; #np],
         obs_jac: [[T; #noj]; #np],
+        #penalty_fields
         #offset_field
         #looped_fields
+        z: [T; #n],
+        y_bounds: [T; #n],
+        y_rows: [T; #m],
     };
     let items = quote! {
         impl #name {
@@ -689,8 +832,9 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 Self::default()
             }
 
-            /// Arithmetic operations per solve of the generated code (simulation,
-            /// linearisation, condensing, prediction), counted in the macro.
+            /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+            /// derivatives, condensing) and one prediction, counted in the macro; an SQP
+            /// iteration repeats it.
             pub const GENERATED_OPERATIONS: usize = #generated_ops;
 
             /// Whether the condensing code is unrolled over the stages (else a loop).
@@ -711,8 +855,12 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                     jac: [[#zero; #nj]; #np],
                     obs: [[#zero; #no]; #np],
                     obs_jac: [[#zero; #noj]; #np],
+                    #penalty_init
                     #offset_init
                     #looped_init
+                    z: [#zero; #n],
+                    y_bounds: [#zero; #n],
+                    y_rows: [#zero; #m],
                 };
                 c.init();
                 c
@@ -741,9 +889,174 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 self.moves = moves.map(|m| m.to_array());
             }
 
-            /// The QP of the last solve (the generic path and the tests compare against it).
+            /// The QP of the last linearisation (the tests compare it with the witness's).
             pub fn qp(&self) -> &#rt::qp::QpProblem<T, #n, #m> {
                 &self.qp
+            }
+
+            /// `Err` for a non-finite argument.
+            fn check(state: &#state<T>, reference: &#reference<T>, params: &#params<T>) -> Result<(), #rt::mpc::SolveError> {
+                use #rt::mpc::{Argument, SolveError};
+                let finite = |v: &[T]| v.iter().all(|x| #real::is_finite(*x));
+                if !finite(&state.to_array()) {
+                    return Err(SolveError::NonFinite(Argument::State));
+                }
+                if !reference.track.iter().all(|r| finite(r)) || !finite(&reference.input.to_array()) {
+                    return Err(SolveError::NonFinite(Argument::Reference));
+                }
+                if !finite(&reference.previous_input.to_array()) {
+                    return Err(SolveError::NonFinite(Argument::PreviousInput));
+                }
+                if !params.is_finite() {
+                    return Err(SolveError::NonFinite(Argument::Params));
+                }
+                Ok(())
+            }
+
+            /// Simulates and linearises the model along the nominal moves `self.ubar`,
+            /// evaluates the penalties, condenses, and sets the QP's bounds.
+            #[allow(clippy::all, unused_variables, unused_mut)]
+            fn linearize_at(&mut self, state: &#state<T>, reference: &#reference<T>, params: &#params<T>) -> Result<(), #rt::mpc::SolveError> {
+                let finite = |v: &[T]| v.iter().all(|x| #real::is_finite(*x));
+                let p = params.scalars();
+                let uref = reference.input.to_array();
+                let uprev = reference.previous_input.to_array();
+                self.xbar[0] = state.to_array();
+                for k in 0..#np {
+                    let m = k.min(#last_move);
+                    let u: [T; #nu] = ::core::array::from_fn(|i| self.ubar[m * #nu + i]);
+                    #simulate
+                    let (obs, obs_jac) = #name::observe(&next, &p);
+                    self.obs[k] = obs;
+                    self.obs_jac[k] = obs_jac;
+                    #penalty_stage
+                    self.xbar[k + 1] = next;
+                }
+                let model_finite = self.xbar.iter().all(|r| finite(r))
+                    && self.jac.iter().all(|r| finite(r))
+                    && self.obs.iter().all(|r| finite(r))
+                    && self.obs_jac.iter().all(|r| finite(r))
+                    #penalty_finite;
+                if !model_finite {
+                    return Err(#rt::mpc::SolveError::ModelNonFinite);
+                }
+                #condense
+                let mut lo = [-#inf; #nu];
+                let mut hi = [#inf; #nu];
+                #bounds
+                Ok(())
+            }
+
+            /// The QP's point for the nominal moves: the moves and the smallest slacks that
+            /// hold the soft rows (the violations).
+            fn nominal_point(&self) -> [T; #n] {
+                let mut z = [#zero; #n];
+                for c in 0..#nuc {
+                    z[c] = self.ubar[c];
+                }
+                for r in 0..#nsoft {
+                    let mut v = #zero;
+                    for c in 0..#nuc {
+                        v += self.qp.a[r][c] * self.ubar[c];
+                    }
+                    let s = if #real::is_finite(self.qp.uba[r]) { v - self.qp.uba[r] } else { self.qp.lba[r] - v };
+                    z[#nuc + r] = #real::max(s, #zero);
+                }
+                z
+            }
+
+            /// The scaled KKT residual of the current linearisation's point (`nominal_point`)
+            /// with the multipliers `y_bounds`, `y_rows` (convention `Hz + g + y_b + A'y_r
+            /// = 0`): stationarity and complementarity over `max(1, |grad|)`, and the
+            /// violation of the increment rows. The QP models the objective exactly to first
+            /// order, so this is the problem's own KKT residual.
+            #[allow(clippy::all)]
+            fn kkt_residual(&self, z: &[T; #n], y_bounds: &[T; #n], y_rows: &[T; #m]) -> T {
+                let hz = self.qp.hessian_times(z);
+                let mut grad_norm = <T as #real>::ONE;
+                let mut stat = #zero;
+                let mut compl = #zero;
+                let mut primal = #zero;
+                for i in 0..#n {
+                    let gi = hz[i] + self.qp.g[i];
+                    grad_norm = #real::max(grad_norm, #real::abs(gi));
+                    let mut si = gi + y_bounds[i];
+                    for r in 0..#m {
+                        si += self.qp.a[r][i] * y_rows[r];
+                    }
+                    stat = #real::max(stat, #real::abs(si));
+                    let (lb, ub, y) = (self.qp.lb[i], self.qp.ub[i], y_bounds[i]);
+                    if y > #zero && #real::is_finite(ub) { compl = #real::max(compl, y * #real::max(ub - z[i], #zero)); }
+                    if y < #zero && #real::is_finite(lb) { compl = #real::max(compl, -y * #real::max(z[i] - lb, #zero)); }
+                    primal = #real::max(primal, #real::max(lb - z[i], z[i] - ub));
+                }
+                let mut values = [#zero; #m];
+                for r in 0..#m {
+                    for i in 0..#n {
+                        values[r] += self.qp.a[r][i] * z[i];
+                    }
+                    let (lo, hi, y, v) = (self.qp.lba[r], self.qp.uba[r], y_rows[r], values[r]);
+                    if y > #zero && #real::is_finite(hi) { compl = #real::max(compl, y * #real::max(hi - v, #zero)); }
+                    if y < #zero && #real::is_finite(lo) { compl = #real::max(compl, -y * #real::max(v - lo, #zero)); }
+                }
+                // The soft rows hold by the slacks' choice; the increment rows must hold.
+                for r in #nsoft..#m {
+                    let (lo, hi, v) = (self.qp.lba[r], self.qp.uba[r], values[r]);
+                    primal = #real::max(primal, #real::max(lo - v, v - hi));
+                }
+                #real::max(#real::max(stat, compl) / grad_norm, primal)
+            }
+
+            /// The objective of `moves` from `state`: the cost of the declared problem with
+            /// the model simulated, the soft bounds' slacks at their smallest (the
+            /// violations), and the penalties summed over their arrays' entries.
+            #[allow(clippy::all, unused_variables, unused_mut)]
+            pub fn objective(state: &#state<T>, moves: &[[T; #nu]; #nc], reference: &#reference<T>, params: &#params<T>) -> T {
+                let p = params.scalars();
+                let uref = reference.input.to_array();
+                let uprev = reference.previous_input.to_array();
+                let mut cost = #zero;
+                let mut x = state.to_array();
+                for k in 0..#np {
+                    x = #name::step(&x, &moves[k.min(#last_move)], &p);
+                    let (obs, _) = #name::observe(&x, &p);
+                    #stage_cost
+                    if k + 1 == #np {
+                        #terminal_cost
+                    }
+                    #penalty_cost
+                }
+                #move_cost
+                cost
+            }
+
+            /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+            /// where the objective is differentiable (a soft bound exactly at its limit takes
+            /// the side without its slack): one linearisation along `moves`.
+            pub fn objective_gradient(&mut self, state: &#state<T>, moves: &[[T; #nu]; #nc], reference: &#reference<T>, params: &#params<T>) -> Result<[T; #nuc], #rt::mpc::SolveError> {
+                Self::check(state, reference, params)?;
+                for j in 0..#nc {
+                    for i in 0..#nu {
+                        self.ubar[j * #nu + i] = moves[j][i];
+                    }
+                }
+                self.linearize_at(state, reference, params)?;
+                let z = self.nominal_point();
+                let hz = self.qp.hessian_times(&z);
+                let mut grad: [T; #nuc] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
+                // A violated soft row adds (w + 2 rho s) times the violation's gradient.
+                for r in 0..#nsoft {
+                    let s = z[#nuc + r];
+                    if s > #zero {
+                        let v = #nuc + r;
+                        let weight = self.qp.g[v] + self.qp.h[v][v] * s;
+                        let sign = -self.qp.a[r][v];
+                        for c in 0..#nuc {
+                            grad[c] += weight * sign * self.qp.a[r][c];
+                        }
+                    }
+                }
+                Ok(grad)
             }
 
             #[doc = #solve_doc]
@@ -754,24 +1067,8 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 reference: &#reference<T>,
                 params: &#params<T>,
             ) -> Result<#step<T>, #rt::mpc::SolveError> {
-                use #rt::mpc::{Argument, SolveError};
-                let finite = |v: &[T]| v.iter().all(|x| #real::is_finite(*x));
-                let x0 = state.to_array();
-                if !finite(&x0) {
-                    return Err(SolveError::NonFinite(Argument::State));
-                }
-                let uref = reference.input.to_array();
-                if !reference.track.iter().all(|r| finite(r)) || !finite(&uref) {
-                    return Err(SolveError::NonFinite(Argument::Reference));
-                }
-                let uprev = reference.previous_input.to_array();
-                if !finite(&uprev) {
-                    return Err(SolveError::NonFinite(Argument::PreviousInput));
-                }
-                if !params.is_finite() {
-                    return Err(SolveError::NonFinite(Argument::Params));
-                }
-                let p = params.scalars();
+                use #rt::mpc::SolveError;
+                Self::check(state, reference, params)?;
                 // Nominal moves: the previous ones shifted by a stage, the last held.
                 for j in 0..#nc {
                     let src = (j + 1).min(#last_move);
@@ -779,63 +1076,120 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                         self.ubar[j * #nu + i] = self.moves[src][i];
                     }
                 }
-                self.xbar[0] = x0;
-                for k in 0..#np {
-                    let m = k.min(#last_move);
-                    let u: [T; #nu] = ::core::array::from_fn(|i| self.ubar[m * #nu + i]);
-                    #simulate
-                    let (obs, obs_jac) = #name::observe(&next, &p);
-                    self.obs[k] = obs;
-                    self.obs_jac[k] = obs_jac;
-                    self.xbar[k + 1] = next;
-                }
-                let model_finite = self.xbar.iter().all(|r| finite(r))
-                    && self.jac.iter().all(|r| finite(r))
-                    && self.obs.iter().all(|r| finite(r))
-                    && self.obs_jac.iter().all(|r| finite(r));
-                if !model_finite {
-                    return Err(SolveError::ModelNonFinite);
-                }
-                #condense
-                let mut lo = [-#inf; #nu];
-                let mut hi = [#inf; #nu];
-                #bounds
-                let solution = #qp_solve;
-                if let Some(e) = SolveError::from_qp(solution.status) {
-                    return Err(e);
-                }
-                let status = if solution.status == #rt::qp::QpStatus::Solved {
-                    #rt::mpc::Status::Converged
-                } else {
-                    #rt::mpc::Status::MaxIterations
+                self.linearize_at(state, reference, params)?;
+                let to_moves = |u: &[T; #nuc]| -> [[T; #nu]; #nc] {
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * #nu + i]))
                 };
+                let mut merit = if #line_search { Self::objective(state, &to_moves(&self.ubar), reference, params) } else { #zero };
+                let mut iterations = 0;
+                let mut qp_iterations = 0;
+                let mut step_length = <T as #real>::ONE;
+                let mut max_row_violation = #zero;
+                let mut kkt = #inf;
+                let mut converged = false;
+                loop {
+                    if #line_search && iterations > 0 {
+                        let z0 = self.nominal_point();
+                        kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
+                        if kkt <= #tol {
+                            converged = true;
+                            break;
+                        }
+                    }
+                    if iterations == #max_iter {
+                        break;
+                    }
+                    let solution = #qp_solve;
+                    qp_iterations += solution.iterations;
+                    if let Some(e) = SolveError::from_qp(solution.status) {
+                        if iterations == 0 {
+                            return Err(e);
+                        }
+                        break;
+                    }
+                    let qp_converged = solution.status == #rt::qp::QpStatus::Solved;
+                    max_row_violation = solution.max_row_violation;
+                    self.z = solution.z;
+                    self.y_bounds = solution.y_bounds;
+                    self.y_rows = solution.y_rows;
+                    let qp_objective = solution.objective;
+                    iterations += 1;
+                    if !#line_search {
+                        // One iteration: the QP's answer, and the KKT residual of the point
+                        // it was linearised at.
+                        let z0 = self.nominal_point();
+                        kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
+                        for c in 0..#nuc {
+                            self.ubar[c] = self.z[c];
+                        }
+                        converged = qp_converged;
+                        break;
+                    }
+                    // Backtracking on the objective along the QP's step; the QP's predicted
+                    // decrease (its model at the current point is the objective there).
+                    let z0 = self.nominal_point();
+                    let predicted = self.qp.objective(&z0) - qp_objective;
+                    let small = T::from_f64(1e-12) * (<T as #real>::ONE + #real::abs(merit));
+                    let start = self.ubar;
+                    let mut alpha = <T as #real>::ONE;
+                    let mut trial = start;
+                    let mut trial_merit = merit;
+                    for _ in 0..30 {
+                        for c in 0..#nuc {
+                            trial[c] = start[c] + alpha * (self.z[c] - start[c]);
+                        }
+                        trial_merit = Self::objective(state, &to_moves(&trial), reference, params);
+                        let enough = trial_merit <= merit - T::from_f64(1e-4) * alpha * predicted;
+                        if enough || predicted <= small {
+                            break;
+                        }
+                        alpha = alpha * T::from_f64(0.5);
+                    }
+                    step_length = alpha;
+                    self.ubar = trial;
+                    merit = trial_merit;
+                    if self.linearize_at(state, reference, params).is_err() {
+                        // Keep the last good point (its linearisation is lost: report it).
+                        return Err(SolveError::ModelNonFinite);
+                    }
+                }
                 // Onto the hard bounds, which the QP holds to its tolerance: so that every
                 // input is within them exactly.
-                let z = solution.z;
                 for j in 0..#nc {
                     for i in 0..#nu {
                         let v = j * #nu + i;
-                        self.moves[j][i] = #real::min(#real::max(z[v], self.qp.lb[v]), self.qp.ub[v]);
+                        self.moves[j][i] = #real::min(#real::max(self.ubar[v], self.qp.lb[v]), self.qp.ub[v]);
                     }
                 }
+                let x0 = state.to_array();
+                let p = params.scalars();
                 let mut x = x0;
                 let mut states = [#state::from_array(x0); #np];
                 for k in 0..#np {
                     x = #name::step(&x, &self.moves[k.min(#last_move)], &p);
                     states[k] = #state::from_array(x);
                 }
-                let slacks: [T; #nsoft] = ::core::array::from_fn(|s| z[#nuc + s]);
+                let slacks: [T; #nsoft] = if #line_search {
+                    let z0 = self.nominal_point();
+                    ::core::array::from_fn(|s| z0[#nuc + s])
+                } else {
+                    ::core::array::from_fn(|s| self.z[#nuc + s])
+                };
+                let status = if converged { #rt::mpc::Status::Converged } else { #rt::mpc::Status::MaxIterations };
                 Ok(#step {
                     input: #input::from_array(self.moves[0]),
                     moves: self.moves.map(#input::from_array),
                     states,
                     slacks,
-                    objective: solution.objective,
-                    iterations: solution.iterations,
+                    objective: Self::objective(state, &self.moves, reference, params),
+                    iterations,
+                    qp_iterations,
+                    kkt_residual: kkt,
+                    step_length,
                     status,
-                    max_row_violation: solution.max_row_violation,
-                    operations: #name::GENERATED_OPERATIONS
-                        + #rt::qp::operations(#n, #m, solution.iterations, #factored),
+                    max_row_violation,
+                    operations: iterations * #name::GENERATED_OPERATIONS
+                        + #rt::qp::operations(#n, #m, qp_iterations, #factored),
                 })
             }
         }

@@ -4,6 +4,8 @@
 use crate::parse::{BinOp, Expr};
 use crate::symbolic::{self, Binary, Graph, Id, Unary};
 
+use syn::Ident;
+
 use super::{Discretization, Model, Symbol};
 
 /// The graph of a model and the nodes that matter.
@@ -23,11 +25,13 @@ pub struct Lowered {
     pub next: Vec<Id>,
     /// The declared outputs.
     pub outputs: Vec<Id>,
+    /// The penalties: each one's value and the graph inputs of its array entry's fields.
+    pub penalties: Vec<(Id, Vec<Id>)>,
 }
 
 impl Model {
     /// Builds the graph: inputs are the states, then the inputs, then the scalar run-time
-    /// parameters, in declaration order.
+    /// parameters, in declaration order, then each penalty's entry fields.
     pub fn lower(&self) -> Lowered {
         let mut g = Graph::new();
         let states: Vec<Id> = self.states.iter().map(|_| g.input()).collect();
@@ -56,11 +60,29 @@ impl Model {
             runtime: &runtime,
             lets: &lets,
             model: self,
+            entry: None,
         };
         let outputs = self
             .outputs
             .iter()
             .map(|(_, e)| env.lower(&mut g, e))
+            .collect();
+        let penalties = self
+            .penalties
+            .iter()
+            .map(|p| {
+                let names = p
+                    .over
+                    .as_ref()
+                    .map(|(k, entry)| (entry, self.array_fields(*k)));
+                let count = names.map_or(0, |(_, f)| f.len());
+                let fields: Vec<Id> = (0..count).map(|_| g.input()).collect();
+                let env = Env {
+                    entry: names.map(|(entry, f)| (entry, f, fields.as_slice())),
+                    ..env
+                };
+                (env.lower(&mut g, &p.expr), fields.clone())
+            })
             .collect();
         Lowered {
             graph: g,
@@ -70,6 +92,7 @@ impl Model {
             rhs,
             next,
             outputs,
+            penalties,
         }
     }
 
@@ -82,6 +105,7 @@ impl Model {
             runtime: p,
             lets: &lets,
             model: self,
+            entry: None,
         };
         self.dynamics.iter().map(|e| env.lower(g, e)).collect()
     }
@@ -95,6 +119,7 @@ impl Model {
                 runtime: p,
                 lets: &lets,
                 model: self,
+                entry: None,
             }
             .lower(g, e);
             lets.push(id);
@@ -104,12 +129,15 @@ impl Model {
 }
 
 /// The nodes names stand for while lowering.
+#[derive(Clone, Copy)]
 struct Env<'a> {
     states: &'a [Id],
     inputs: &'a [Id],
     runtime: &'a [Id],
     lets: &'a [Id],
     model: &'a Model,
+    /// In a penalty over an array: the entry's name, the field names and their nodes.
+    entry: Option<(&'a Ident, &'a [Ident], &'a [Id])>,
 }
 
 impl Env<'_> {
@@ -117,6 +145,14 @@ impl Env<'_> {
     fn lower(&self, g: &mut Graph, e: &Expr) -> Id {
         match e {
             Expr::Number(x, _) => g.constant(*x),
+            Expr::Field(_, field) => {
+                let (_, names, ids) = self.entry.expect("validated field");
+                let k = names
+                    .iter()
+                    .position(|n| n == field)
+                    .expect("validated field");
+                ids[k]
+            }
             Expr::Name(n) => match self.model.resolve(n).expect("validated name") {
                 Symbol::State(k) => self.states[k],
                 Symbol::Input(k) => self.inputs[k],

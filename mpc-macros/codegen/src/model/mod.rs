@@ -104,6 +104,18 @@ pub enum Runtime {
     },
 }
 
+/// A stage penalty: `expr` at `x_1 .. x_Np`, summed over the entries of a run-time array
+/// when it is declared `for o in array:`.
+#[derive(Clone, Debug)]
+pub struct Penalty {
+    /// The array (its index among the run-time arrays) and the entry's name.
+    pub over: Option<(usize, Ident)>,
+    /// The penalty's value.
+    pub expr: Expr,
+    /// Where it was declared.
+    pub span: Span,
+}
+
 /// The validated problem.
 #[derive(Clone, Debug)]
 pub struct Model {
@@ -135,6 +147,8 @@ pub struct Model {
     pub cost: Cost,
     /// The bounds.
     pub bounds: Vec<Bound>,
+    /// Stage penalties, in declaration order.
+    pub penalties: Vec<Penalty>,
     /// The solver mode.
     pub mode: Mode,
     /// Where the mode was written.
@@ -178,7 +192,7 @@ impl Model {
         let mut dynamics: Option<(Ident, Ident, Vec<Equation>)> = None;
         let mut discretize: Option<(Ident, Ident, Vec<Setting>)> = None;
         let mut horizon: Option<(Ident, Vec<Setting>)> = None;
-        let mut cost: Option<(Ident, Vec<CostTerm>)> = None;
+        let mut cost: Option<(Ident, Vec<CostTerm>, Vec<parse::Penalty>)> = None;
         let mut constraints = Vec::new();
         let mut solver: Option<(Ident, Ident, Vec<Setting>)> = None;
         let mut unroll: Option<Ident> = None;
@@ -214,7 +228,7 @@ impl Model {
                     options,
                 } => discretize = Some((keyword, method, options)),
                 Section::Horizon(k, o) => horizon = Some((k, o)),
-                Section::Cost(k, t) => cost = Some((k, t)),
+                Section::Cost(k, t, p) => cost = Some((k, t, p)),
                 Section::Constraints(_, c) => constraints.extend(c),
                 Section::Solver {
                     keyword,
@@ -284,6 +298,7 @@ impl Model {
             control: 1,
             cost: Cost::default(),
             bounds: Vec::new(),
+            penalties: Vec::new(),
             mode: Mode::Qp,
             mode_span: name_span,
             unroll: None,
@@ -334,8 +349,11 @@ impl Model {
         if let Some((_, options)) = horizon {
             model.set_horizon(options, &mut errors);
         }
-        if let Some((_, terms)) = cost {
+        if let Some((_, terms, penalties)) = cost {
             model.set_cost(terms, &mut errors);
+            for p in penalties {
+                model.add_penalty(p, &mut errors);
+            }
         }
         for c in constraints {
             model.add_constraint(c, &mut errors);
@@ -403,6 +421,7 @@ impl Model {
             Expr::Neg(a, _) | Expr::Pow(a, _, _) => self.input_in(a),
             Expr::Binary(_, a, b, _) => self.input_in(a).or_else(|| self.input_in(b)),
             Expr::Call(_, args) => args.iter().find_map(|a| self.input_in(a)),
+            Expr::Field(..) => None,
         }
     }
 
@@ -413,18 +432,33 @@ impl Model {
     }
 
     fn check_expr(&self, e: &Expr, errors: &mut Errors) {
+        self.check_in(e, None, errors)
+    }
+
+    /// Checks `e`; `entry` is the `o` of `penalty for o in array:` and the array's fields.
+    fn check_in(&self, e: &Expr, entry: Option<(&Ident, &[Ident])>, errors: &mut Errors) {
+        let check_expr = |e: &Expr, errors: &mut Errors| self.check_in(e, entry, errors);
         match e {
             Expr::Number(..) => {}
+            Expr::Field(o, field) => match entry {
+                Some((name, fields)) if name == o => {
+                    if !fields.contains(field) {
+                        let list: Vec<String> = fields.iter().map(|f| format!("`{f}`")).collect();
+                        errors.push(field.span(), format!("`{o}` has no field `{field}`: its fields are {}", list.join(", ")));
+                    }
+                }
+                _ => errors.push(o.span(), format!("`{o}.{field}`: a field is read only from the entry of `penalty for {o} in array:`")),
+            },
             Expr::Name(n) => match self.resolve(n) {
                 Some(Symbol::Output(_)) => errors.push(n.span(), format!("`{n}` is an output: outputs can be tracked and bounded, not used in equations")),
                 Some(_) => {}
                 None if self.is_array(n) => errors.push(n.span(), format!("`{n}` is a run-time array: arrays enter penalties, not equations")),
                 None => errors.push(n.span(), format!("unknown name `{n}`: declare it as a state, input, parameter, run-time parameter or `let` (before its use)")),
             },
-            Expr::Neg(a, _) | Expr::Pow(a, _, _) => self.check_expr(a, errors),
+            Expr::Neg(a, _) | Expr::Pow(a, _, _) => check_expr(a, errors),
             Expr::Binary(_, a, b, _) => {
-                self.check_expr(a, errors);
-                self.check_expr(b, errors);
+                check_expr(a, errors);
+                check_expr(b, errors);
             }
             Expr::Call(f, args) => {
                 match FUNCTIONS.iter().find(|(name, _)| f == name) {
@@ -439,7 +473,7 @@ impl Model {
                     Some(_) => {}
                 }
                 for a in args {
-                    self.check_expr(a, errors);
+                    check_expr(a, errors);
                 }
             }
         }
@@ -675,6 +709,53 @@ impl Model {
         }
     }
 
+    fn add_penalty(&mut self, p: parse::Penalty, errors: &mut Errors) {
+        let over = match &p.over {
+            None => None,
+            Some((entry, array)) => {
+                let arrays: Vec<(&Ident, &Vec<Ident>)> = self
+                    .runtime
+                    .iter()
+                    .filter_map(|r| match r {
+                        Runtime::Array { name, fields, .. } => Some((name, fields)),
+                        Runtime::Scalar(_) => None,
+                    })
+                    .collect();
+                match arrays.iter().position(|(n, _)| *n == array) {
+                    Some(k) => Some((k, entry.clone(), arrays[k].1.clone())),
+                    None => {
+                        errors.push(array.span(), format!("`{array}` is not a run-time array: declare it in `runtime {{ {array}[N] {{ x, y }} }}`"));
+                        None
+                    }
+                }
+            }
+        };
+        match &over {
+            Some((_, entry, fields)) => self.check_in(&p.expr, Some((entry, fields)), errors),
+            None => self.check_in(&p.expr, None, errors),
+        }
+        if let Some(input) = self.input_in(&p.expr) {
+            errors.push(input.span(), format!("a penalty is a function of the states: `{input}` is an input (weight inputs with `input weight`)"));
+        }
+        self.penalties.push(Penalty {
+            over: over.map(|(k, entry, _)| (k, entry)),
+            expr: p.expr,
+            span: p.keyword.span(),
+        });
+    }
+
+    /// The fields of run-time array `k` (among the arrays).
+    pub fn array_fields(&self, k: usize) -> &[Ident] {
+        self.runtime
+            .iter()
+            .filter_map(|r| match r {
+                Runtime::Array { fields, .. } => Some(fields.as_slice()),
+                Runtime::Scalar(_) => None,
+            })
+            .nth(k)
+            .unwrap_or(&[])
+    }
+
     fn limit(&self, op: &Operand, errors: &mut Errors) -> Option<Limit> {
         match op {
             Operand::Number(n) => Some(Limit::Constant(n.value)),
@@ -864,7 +945,7 @@ fn section_keyword(s: &Section) -> &Ident {
         | Section::Outputs(k, _)
         | Section::Let(k, _)
         | Section::Horizon(k, _)
-        | Section::Cost(k, _)
+        | Section::Cost(k, _, _)
         | Section::Constraints(k, _)
         | Section::Unroll(k, _) => k,
         Section::Dynamics { keyword, .. }

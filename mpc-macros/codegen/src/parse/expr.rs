@@ -36,6 +36,8 @@ pub enum Expr {
     Pow(Box<Expr>, i32, Span),
     /// `f(args)`
     Call(Ident, Vec<Expr>),
+    /// `o.x`: field `x` of the entry `o` of a run-time array, in a penalty over it.
+    Field(Ident, Ident),
 }
 
 impl Expr {
@@ -46,7 +48,7 @@ impl Expr {
             | Expr::Neg(_, s)
             | Expr::Binary(_, _, _, s)
             | Expr::Pow(_, _, s) => *s,
-            Expr::Name(i) | Expr::Call(i, _) => i.span(),
+            Expr::Name(i) | Expr::Call(i, _) | Expr::Field(i, _) => i.span(),
         }
     }
 
@@ -167,6 +169,11 @@ fn parse_primary(input: ParseStream) -> syn::Result<Expr> {
             parenthesized!(content in input);
             let args = content.parse_terminated(Expr::parse, Token![,])?;
             return Ok(Expr::Call(name, args.into_iter().collect()));
+        }
+        if input.peek(Token![.]) {
+            input.parse::<Token![.]>()?;
+            let field: Ident = input.parse()?;
+            return Ok(Expr::Field(name, field));
         }
         return Ok(Expr::Name(name));
     }

@@ -22,6 +22,8 @@
 //! runtime     = Ident [ "[" int "]" "{" names "}" ]       (a value, or an array of records)
 //! option      = Ident "=" number
 //! term        = Ident [ "[" names "]" ] "weight" weights ";"   (track, terminal, input, ...)
+//!             | "penalty" [ "for" Ident "in" Ident ":" ] expr ";"
+//!                           (a stage penalty on x_1..x_Np, summed over an array's entries)
 //! weights     = "diag" "(" number { "," number } ")" | number
 //! constraint  = operands { "<=" operands } [ "soft" "(" number ")" ] ";"
 //! operands    = operand { "," operand }
@@ -29,7 +31,7 @@
 //! names       = Ident { "," Ident } [ "," ]
 //! expr        = sum; sum = product { ("+" | "-") product }; product = unary { ("*" | "/") unary }
 //! unary       = "-" unary | power; power = primary [ "^" int ]
-//! primary     = number | Ident | Ident "(" expr { "," expr } ")" | "(" expr ")"
+//! primary     = number | Ident | Ident "." Ident | Ident "(" expr { "," expr } ")" | "(" expr ")"
 //! ```
 
 mod expr;
@@ -107,6 +109,17 @@ pub struct CostTerm {
     pub weights: Weights,
 }
 
+/// `penalty [for o in array:] expr;`
+#[derive(Clone, Debug)]
+pub struct Penalty {
+    /// The `penalty` keyword.
+    pub keyword: Ident,
+    /// `o` and `array` of `for o in array:`.
+    pub over: Option<(Ident, Ident)>,
+    /// The penalty's value at a stage.
+    pub expr: Expr,
+}
+
 /// Weights: a diagonal, or one number for all.
 #[derive(Clone, Debug)]
 pub enum Weights {
@@ -178,8 +191,8 @@ pub enum Section {
     },
     /// `horizon { prediction = .., control = .. }`
     Horizon(Ident, Vec<Setting>),
-    /// `cost { ... }`
-    Cost(Ident, Vec<CostTerm>),
+    /// `cost { ... }`: weighted terms and penalties.
+    Cost(Ident, Vec<CostTerm>, Vec<Penalty>),
     /// `constraints { ... }`
     Constraints(Ident, Vec<Constraint>),
     /// `unroll always;` or `unroll never;`: forces the condensing code's form.
@@ -297,10 +310,15 @@ fn parse_section(input: ParseStream) -> syn::Result<Section> {
             let content;
             braced!(content in input);
             let mut terms = Vec::new();
+            let mut penalties = Vec::new();
             while !content.is_empty() {
-                terms.push(parse_cost_term(&content)?);
+                if content.peek(Ident) && content.fork().parse::<Ident>()? == "penalty" {
+                    penalties.push(parse_penalty(&content)?);
+                } else {
+                    terms.push(parse_cost_term(&content)?);
+                }
             }
-            Section::Cost(keyword, terms)
+            Section::Cost(keyword, terms, penalties)
         }
         "constraints" => {
             let content;
@@ -405,6 +423,31 @@ fn parse_number(input: ParseStream) -> syn::Result<Number> {
     Ok(Number {
         value: if negative { -value } else { value },
         span,
+    })
+}
+
+fn parse_penalty(input: ParseStream) -> syn::Result<Penalty> {
+    let keyword: Ident = input.parse()?;
+    let over = if input.peek(Token![for]) {
+        input.parse::<Token![for]>()?;
+        let entry: Ident = input.parse()?;
+        input.parse::<Token![in]>().map_err(|e| {
+            syn::Error::new(e.span(), "expected `in`: `penalty for o in obstacles: ...`")
+        })?;
+        let array: Ident = input.parse()?;
+        input.parse::<Token![:]>().map_err(|e| {
+            syn::Error::new(e.span(), "expected `:` before the penalty's expression")
+        })?;
+        Some((entry, array))
+    } else {
+        None
+    };
+    let expr = Expr::parse(input)?;
+    input.parse::<Token![;]>()?;
+    Ok(Penalty {
+        keyword,
+        over,
+        expr,
     })
 }
 

@@ -1,0 +1,90 @@
+//! The positive semidefinite part of a small symmetric matrix, for the generalised
+//! Gauss–Newton terms of penalties: `S' [Hess phi]_+ S` needs `[Hess phi]_+`, the Hessian
+//! with its negative eigenvalues set to zero, so the QP stays convex wherever the penalty
+//! is not.
+//!
+//! Cyclic Jacobi rotations (Golub & Van Loan, 8.5): exact for `N = 1`, backward stable,
+//! and cheap for the few arguments a penalty has (two for an obstacle: the position).
+
+use crate::real::Real;
+
+/// `[A]_+` for a symmetric `A`, given and returned as its packed lower triangle (`a[i][j]`,
+/// `j <= i`, row by row: `L = N (N + 1) / 2` entries). Non-finite input gives non-finite
+/// output (the caller checks).
+pub fn clip_psd<T: Real, const N: usize, const L: usize>(packed: &[T; L]) -> [T; L] {
+    debug_assert_eq!(L, N * (N + 1) / 2, "a packed lower triangle");
+    let mut a = [[T::ZERO; N]; N];
+    let mut k = 0;
+    for i in 0..N {
+        for j in 0..=i {
+            a[i][j] = packed[k];
+            a[j][i] = packed[k];
+            k += 1;
+        }
+    }
+    let mut v = [[T::ZERO; N]; N];
+    for (i, row) in v.iter_mut().enumerate() {
+        row[i] = T::ONE;
+    }
+    let two = T::ONE + T::ONE;
+    let mut total = T::ZERO;
+    for row in &a {
+        for x in row {
+            total += *x * *x;
+        }
+    }
+    for _sweep in 0..64 {
+        let mut off = T::ZERO;
+        for p in 0..N {
+            for q in p + 1..N {
+                off += a[p][q] * a[p][q];
+            }
+        }
+        if !(off > T::EPSILON * T::EPSILON * total) {
+            break;
+        }
+        for p in 0..N {
+            for q in p + 1..N {
+                if a[p][q] == T::ZERO {
+                    continue;
+                }
+                // The rotation that zeroes a[p][q]: t = tan(angle), the smaller root.
+                let theta = (a[q][q] - a[p][p]) / (two * a[p][q]);
+                let sign = if theta >= T::ZERO { T::ONE } else { -T::ONE };
+                let t = sign / (theta.abs() + (theta * theta + T::ONE).sqrt());
+                let c = T::ONE / (t * t + T::ONE).sqrt();
+                let s = t * c;
+                for r in 0..N {
+                    let (arp, arq) = (a[r][p], a[r][q]);
+                    a[r][p] = c * arp - s * arq;
+                    a[r][q] = s * arp + c * arq;
+                }
+                for r in 0..N {
+                    let (apr, aqr) = (a[p][r], a[q][r]);
+                    a[p][r] = c * apr - s * aqr;
+                    a[q][r] = s * apr + c * aqr;
+                }
+                for row in v.iter_mut() {
+                    let (vp, vq) = (row[p], row[q]);
+                    row[p] = c * vp - s * vq;
+                    row[q] = s * vp + c * vq;
+                }
+            }
+        }
+    }
+    // A = V diag(d) V'; keep the non-negative eigenvalues.
+    let mut out = [T::ZERO; L];
+    let mut k = 0;
+    for i in 0..N {
+        for j in 0..=i {
+            let mut x = T::ZERO;
+            for e in 0..N {
+                let d = a[e][e].max(T::ZERO);
+                x += v[i][e] * d * v[j][e];
+            }
+            out[k] = x;
+            k += 1;
+        }
+    }
+    out
+}
