@@ -40,7 +40,8 @@ pub fn clip_psd<T: Real, const N: usize, const L: usize>(packed: &[T; L]) -> [T;
                 off += a[p][q] * a[p][q];
             }
         }
-        if !(off > T::EPSILON * T::EPSILON * total) {
+        // Converged (or NaN, which no rotation cures).
+        if off <= T::EPSILON * T::EPSILON * total || off.is_nan() {
             break;
         }
         for p in 0..N {
