@@ -6216,9 +6216,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
     /// hold the soft rows (the violations).
     fn nominal_point(&self) -> [T; 88usize] {
         let mut z = [<T as ::mpc_runtime::Real>::ZERO; 88usize];
-        for c in 0..8usize {
-            z[c] = self.ubar[c];
-        }
+        z[..8usize].copy_from_slice(&self.ubar);
         for r in 0..80usize {
             let mut v = <T as ::mpc_runtime::Real>::ZERO;
             for c in 0..8usize {
@@ -6428,15 +6426,12 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
         params: &AsrTrackerParams<T>,
     ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
-        for j in 0..2usize {
-            for i in 0..4usize {
-                self.ubar[j * 4usize + i] = moves[j][i];
-            }
-        }
+        self.ubar.copy_from_slice(moves.as_flattened());
         self.linearize_at(state, reference, params)?;
         let z = self.nominal_point();
         let hz = self.qp.hessian_times(&z);
-        let mut grad: [T; 8usize] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
+        let grad: [T; 8usize] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
+        let mut grad = grad;
         for r in 0..80usize {
             let s = z[8usize + r];
             if s > <T as ::mpc_runtime::Real>::ZERO {
@@ -22571,9 +22566,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
     /// hold the soft rows (the violations).
     fn nominal_point(&self) -> [T; 88usize] {
         let mut z = [<T as ::mpc_runtime::Real>::ZERO; 88usize];
-        for c in 0..8usize {
-            z[c] = self.ubar[c];
-        }
+        z[..8usize].copy_from_slice(&self.ubar);
         for r in 0..80usize {
             let mut v = <T as ::mpc_runtime::Real>::ZERO;
             for c in 0..8usize {
@@ -22783,15 +22776,12 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
         params: &AsrTrackerUnrolledParams<T>,
     ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
-        for j in 0..2usize {
-            for i in 0..4usize {
-                self.ubar[j * 4usize + i] = moves[j][i];
-            }
-        }
+        self.ubar.copy_from_slice(moves.as_flattened());
         self.linearize_at(state, reference, params)?;
         let z = self.nominal_point();
         let hz = self.qp.hessian_times(&z);
-        let mut grad: [T; 8usize] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
+        let grad: [T; 8usize] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
+        let mut grad = grad;
         for r in 0..80usize {
             let s = z[8usize + r];
             if s > <T as ::mpc_runtime::Real>::ZERO {

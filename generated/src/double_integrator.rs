@@ -1270,24 +1270,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
     /// hold the soft rows (the violations).
     fn nominal_point(&self) -> [T; 4usize] {
         let mut z = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
-        for c in 0..4usize {
-            z[c] = self.ubar[c];
-        }
-        for r in 0..0usize {
-            let mut v = <T as ::mpc_runtime::Real>::ZERO;
-            for c in 0..4usize {
-                v += self.qp.a[r][c] * self.ubar[c];
-            }
-            let s = if ::mpc_runtime::Real::is_finite(self.qp.uba[r]) {
-                v - self.qp.uba[r]
-            } else {
-                self.qp.lba[r] - v
-            };
-            z[4usize + r] = ::mpc_runtime::Real::max(
-                s,
-                <T as ::mpc_runtime::Real>::ZERO,
-            );
-        }
+        z[..4usize].copy_from_slice(&self.ubar);
         z
     }
     /// The scaled KKT residual of the current linearisation's point (`nominal_point`)
@@ -1435,26 +1418,11 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
         params: &DoubleIntegratorParams<T>,
     ) -> Result<[T; 4usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
-        for j in 0..4usize {
-            for i in 0..1usize {
-                self.ubar[j * 1usize + i] = moves[j][i];
-            }
-        }
+        self.ubar.copy_from_slice(moves.as_flattened());
         self.linearize_at(state, reference, params)?;
         let z = self.nominal_point();
         let hz = self.qp.hessian_times(&z);
-        let mut grad: [T; 4usize] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
-        for r in 0..0usize {
-            let s = z[4usize + r];
-            if s > <T as ::mpc_runtime::Real>::ZERO {
-                let v = 4usize + r;
-                let weight = self.qp.g[v] + self.qp.h[v][v] * s;
-                let sign = -self.qp.a[r][v];
-                for c in 0..4usize {
-                    grad[c] += weight * sign * self.qp.a[r][c];
-                }
-            }
-        }
+        let grad: [T; 4usize] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
         Ok(grad)
     }
     ///Solves one step: solves the QP of the linear model exactly. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.

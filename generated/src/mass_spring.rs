@@ -3286,9 +3286,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
     /// hold the soft rows (the violations).
     fn nominal_point(&self) -> [T; 48usize] {
         let mut z = [<T as ::mpc_runtime::Real>::ZERO; 48usize];
-        for c in 0..3usize {
-            z[c] = self.ubar[c];
-        }
+        z[..3usize].copy_from_slice(&self.ubar);
         for r in 0..45usize {
             let mut v = <T as ::mpc_runtime::Real>::ZERO;
             for c in 0..3usize {
@@ -3464,15 +3462,12 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
         params: &MassSpringParams<T>,
     ) -> Result<[T; 3usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
-        for j in 0..3usize {
-            for i in 0..1usize {
-                self.ubar[j * 1usize + i] = moves[j][i];
-            }
-        }
+        self.ubar.copy_from_slice(moves.as_flattened());
         self.linearize_at(state, reference, params)?;
         let z = self.nominal_point();
         let hz = self.qp.hessian_times(&z);
-        let mut grad: [T; 3usize] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
+        let grad: [T; 3usize] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
+        let mut grad = grad;
         for r in 0..45usize {
             let s = z[3usize + r];
             if s > <T as ::mpc_runtime::Real>::ZERO {

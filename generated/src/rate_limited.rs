@@ -1708,24 +1708,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
     /// hold the soft rows (the violations).
     fn nominal_point(&self) -> [T; 8usize] {
         let mut z = [<T as ::mpc_runtime::Real>::ZERO; 8usize];
-        for c in 0..8usize {
-            z[c] = self.ubar[c];
-        }
-        for r in 0..0usize {
-            let mut v = <T as ::mpc_runtime::Real>::ZERO;
-            for c in 0..8usize {
-                v += self.qp.a[r][c] * self.ubar[c];
-            }
-            let s = if ::mpc_runtime::Real::is_finite(self.qp.uba[r]) {
-                v - self.qp.uba[r]
-            } else {
-                self.qp.lba[r] - v
-            };
-            z[8usize + r] = ::mpc_runtime::Real::max(
-                s,
-                <T as ::mpc_runtime::Real>::ZERO,
-            );
-        }
+        z[..8usize].copy_from_slice(&self.ubar);
         z
     }
     /// The scaled KKT residual of the current linearisation's point (`nominal_point`)
@@ -1878,26 +1861,11 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
         params: &RateLimitedParams<T>,
     ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
-        for j in 0..4usize {
-            for i in 0..2usize {
-                self.ubar[j * 2usize + i] = moves[j][i];
-            }
-        }
+        self.ubar.copy_from_slice(moves.as_flattened());
         self.linearize_at(state, reference, params)?;
         let z = self.nominal_point();
         let hz = self.qp.hessian_times(&z);
-        let mut grad: [T; 8usize] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
-        for r in 0..0usize {
-            let s = z[8usize + r];
-            if s > <T as ::mpc_runtime::Real>::ZERO {
-                let v = 8usize + r;
-                let weight = self.qp.g[v] + self.qp.h[v][v] * s;
-                let sign = -self.qp.a[r][v];
-                for c in 0..8usize {
-                    grad[c] += weight * sign * self.qp.a[r][c];
-                }
-            }
-        }
+        let grad: [T; 8usize] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
         Ok(grad)
     }
     ///Solves one step: solves the QP of the linear model exactly. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.

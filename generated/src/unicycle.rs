@@ -3380,24 +3380,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
     /// hold the soft rows (the violations).
     fn nominal_point(&self) -> [T; 6usize] {
         let mut z = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
-        for c in 0..6usize {
-            z[c] = self.ubar[c];
-        }
-        for r in 0..0usize {
-            let mut v = <T as ::mpc_runtime::Real>::ZERO;
-            for c in 0..6usize {
-                v += self.qp.a[r][c] * self.ubar[c];
-            }
-            let s = if ::mpc_runtime::Real::is_finite(self.qp.uba[r]) {
-                v - self.qp.uba[r]
-            } else {
-                self.qp.lba[r] - v
-            };
-            z[6usize + r] = ::mpc_runtime::Real::max(
-                s,
-                <T as ::mpc_runtime::Real>::ZERO,
-            );
-        }
+        z[..6usize].copy_from_slice(&self.ubar);
         z
     }
     /// The scaled KKT residual of the current linearisation's point (`nominal_point`)
@@ -3552,26 +3535,11 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
         params: &UnicycleParams<T>,
     ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
-        for j in 0..3usize {
-            for i in 0..2usize {
-                self.ubar[j * 2usize + i] = moves[j][i];
-            }
-        }
+        self.ubar.copy_from_slice(moves.as_flattened());
         self.linearize_at(state, reference, params)?;
         let z = self.nominal_point();
         let hz = self.qp.hessian_times(&z);
-        let mut grad: [T; 6usize] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
-        for r in 0..0usize {
-            let s = z[6usize + r];
-            if s > <T as ::mpc_runtime::Real>::ZERO {
-                let v = 6usize + r;
-                let weight = self.qp.g[v] + self.qp.h[v][v] * s;
-                let sign = -self.qp.a[r][v];
-                for c in 0..6usize {
-                    grad[c] += weight * sign * self.qp.a[r][c];
-                }
-            }
-        }
+        let grad: [T; 6usize] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
         Ok(grad)
     }
     ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
@@ -5343,24 +5311,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
     /// hold the soft rows (the violations).
     fn nominal_point(&self) -> [T; 6usize] {
         let mut z = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
-        for c in 0..6usize {
-            z[c] = self.ubar[c];
-        }
-        for r in 0..0usize {
-            let mut v = <T as ::mpc_runtime::Real>::ZERO;
-            for c in 0..6usize {
-                v += self.qp.a[r][c] * self.ubar[c];
-            }
-            let s = if ::mpc_runtime::Real::is_finite(self.qp.uba[r]) {
-                v - self.qp.uba[r]
-            } else {
-                self.qp.lba[r] - v
-            };
-            z[6usize + r] = ::mpc_runtime::Real::max(
-                s,
-                <T as ::mpc_runtime::Real>::ZERO,
-            );
-        }
+        z[..6usize].copy_from_slice(&self.ubar);
         z
     }
     /// The scaled KKT residual of the current linearisation's point (`nominal_point`)
@@ -5515,26 +5466,11 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
         params: &UnicycleLoopedParams<T>,
     ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
-        for j in 0..3usize {
-            for i in 0..2usize {
-                self.ubar[j * 2usize + i] = moves[j][i];
-            }
-        }
+        self.ubar.copy_from_slice(moves.as_flattened());
         self.linearize_at(state, reference, params)?;
         let z = self.nominal_point();
         let hz = self.qp.hessian_times(&z);
-        let mut grad: [T; 6usize] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
-        for r in 0..0usize {
-            let s = z[6usize + r];
-            if s > <T as ::mpc_runtime::Real>::ZERO {
-                let v = 6usize + r;
-                let weight = self.qp.g[v] + self.qp.h[v][v] * s;
-                let sign = -self.qp.a[r][v];
-                for c in 0..6usize {
-                    grad[c] += weight * sign * self.qp.a[r][c];
-                }
-            }
-        }
+        let grad: [T; 6usize] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
         Ok(grad)
     }
     ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.

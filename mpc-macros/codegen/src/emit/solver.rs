@@ -825,6 +825,37 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
         y_bounds: [T; #n],
         y_rows: [T; #m],
     };
+    let (nominal_slacks, soft_gradient) = if nsoft > 0 {
+        (
+            quote! {
+                for r in 0..#nsoft {
+                    let mut v = #zero;
+                    for c in 0..#nuc {
+                        v += self.qp.a[r][c] * self.ubar[c];
+                    }
+                    let s = if #real::is_finite(self.qp.uba[r]) { v - self.qp.uba[r] } else { self.qp.lba[r] - v };
+                    z[#nuc + r] = #real::max(s, #zero);
+                }
+            },
+            quote! {
+                // A violated soft row adds (w + 2 rho s) times the violation's gradient.
+                let mut grad = grad;
+                for r in 0..#nsoft {
+                    let s = z[#nuc + r];
+                    if s > #zero {
+                        let v = #nuc + r;
+                        let weight = self.qp.g[v] + self.qp.h[v][v] * s;
+                        let sign = -self.qp.a[r][v];
+                        for c in 0..#nuc {
+                            grad[c] += weight * sign * self.qp.a[r][c];
+                        }
+                    }
+                }
+            },
+        )
+    } else {
+        (TokenStream::new(), TokenStream::new())
+    };
     let items = quote! {
         impl #name {
             /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
@@ -951,17 +982,8 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
             /// hold the soft rows (the violations).
             fn nominal_point(&self) -> [T; #n] {
                 let mut z = [#zero; #n];
-                for c in 0..#nuc {
-                    z[c] = self.ubar[c];
-                }
-                for r in 0..#nsoft {
-                    let mut v = #zero;
-                    for c in 0..#nuc {
-                        v += self.qp.a[r][c] * self.ubar[c];
-                    }
-                    let s = if #real::is_finite(self.qp.uba[r]) { v - self.qp.uba[r] } else { self.qp.lba[r] - v };
-                    z[#nuc + r] = #real::max(s, #zero);
-                }
+                z[..#nuc].copy_from_slice(&self.ubar);
+                #nominal_slacks
                 z
             }
 
@@ -1035,27 +1057,12 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
             /// the side without its slack): one linearisation along `moves`.
             pub fn objective_gradient(&mut self, state: &#state<T>, moves: &[[T; #nu]; #nc], reference: &#reference<T>, params: &#params<T>) -> Result<[T; #nuc], #rt::mpc::SolveError> {
                 Self::check(state, reference, params)?;
-                for j in 0..#nc {
-                    for i in 0..#nu {
-                        self.ubar[j * #nu + i] = moves[j][i];
-                    }
-                }
+                self.ubar.copy_from_slice(moves.as_flattened());
                 self.linearize_at(state, reference, params)?;
                 let z = self.nominal_point();
                 let hz = self.qp.hessian_times(&z);
-                let mut grad: [T; #nuc] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
-                // A violated soft row adds (w + 2 rho s) times the violation's gradient.
-                for r in 0..#nsoft {
-                    let s = z[#nuc + r];
-                    if s > #zero {
-                        let v = #nuc + r;
-                        let weight = self.qp.g[v] + self.qp.h[v][v] * s;
-                        let sign = -self.qp.a[r][v];
-                        for c in 0..#nuc {
-                            grad[c] += weight * sign * self.qp.a[r][c];
-                        }
-                    }
-                }
+                let grad: [T; #nuc] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
+                #soft_gradient
                 Ok(grad)
             }
 
