@@ -50,6 +50,7 @@ fn asr_steps() -> Vec<Recorded<AsrTrackerState, AsrTrackerReference, [AsrTracker
                 previous_input: u_prev.to_vec(),
                 params: vec![1.0],
                 previous_moves: moves.iter().map(|m| m.to_array().to_vec()).collect(),
+                arrays: vec![vec![]],
             };
             let step = c
                 .solve(&state, &reference, &params)
@@ -90,6 +91,7 @@ fn unicycle_steps() -> Vec<Recorded<UnicycleState, UnicycleReference, [UnicycleI
                 previous_input: u_prev.to_vec(),
                 params: vec![],
                 previous_moves: moves.iter().map(|m| m.to_array().to_vec()).collect(),
+                arrays: vec![],
             };
             let step = c
                 .solve(&state, &reference, &Default::default())

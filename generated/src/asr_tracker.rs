@@ -4183,6 +4183,8 @@ impl<T> ::mpc_runtime::mpc::Model for AsrTracker<T> {
                 soft: None,
             },
         ],
+        penalties: &[],
+        arrays: &[("obstacles", 8usize, &["x", "y", "radius"])],
         mode: ::mpc_runtime::mpc::Mode::Rti,
     };
     fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
@@ -4195,6 +4197,12 @@ impl<T> ::mpc_runtime::mpc::Model for AsrTracker<T> {
         let x: [S; 5usize] = ::core::array::from_fn(|i| x[i]);
         let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
         y.copy_from_slice(&AsrTracker::outputs(&x, &p));
+    }
+    #[allow(unused_variables)]
+    fn penalty<S: ::mpc_runtime::Scalar>(j: usize, x: &[S], p: &[S], entry: &[S]) -> S {
+        let x: [S; 5usize] = ::core::array::from_fn(|i| x[i]);
+        let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
+        panic!("{} has no penalty {j}", "AsrTracker")
     }
 }
 impl AsrTracker {
@@ -6598,7 +6606,7 @@ for AsrTracker<T> {
         &mut self,
         a: &::mpc_runtime::mpc::Arguments<'_, T>,
         decision: &mut [T],
-    ) -> Result<::mpc_runtime::mpc::Status, ::mpc_runtime::mpc::SolveError> {
+    ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
         let lengths = [
             (a.state.len(), 5usize),
             (a.track.len(), 60usize),
@@ -6622,9 +6630,24 @@ for AsrTracker<T> {
             ),
         };
         let state = AsrTrackerState::from_array(::core::array::from_fn(|i| a.state[i]));
-        let params = AsrTrackerParams::from_scalars(
+        let mut params = AsrTrackerParams::from_scalars(
             ::core::array::from_fn(|i| a.params[i]),
         );
+        if a.arrays.len() != 1usize {
+            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+        }
+        if a.arrays[0usize].len() % 3usize != 0 {
+            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+        }
+        params.obstacles.clear();
+        for e in a.arrays[0usize].chunks_exact(3usize) {
+            let entry = AsrTrackerObstaclesEntry::from_array(
+                ::core::array::from_fn(|i| e[i]),
+            );
+            if params.obstacles.push(entry).is_err() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+        }
         let step = self.solve(&state, &reference, &params)?;
         for (j, m) in step.moves.iter().enumerate() {
             for (i, v) in m.to_array().iter().enumerate() {
@@ -6634,7 +6657,14 @@ for AsrTracker<T> {
         for (s, v) in step.slacks.iter().enumerate() {
             decision[8usize + s] = *v;
         }
-        Ok(step.status)
+        Ok(::mpc_runtime::mpc::Outcome {
+            status: step.status,
+            iterations: step.iterations,
+            qp_iterations: step.qp_iterations,
+            kkt_residual: step.kkt_residual,
+            objective: step.objective,
+            step_length: step.step_length,
+        })
     }
     fn set_moves_flat(
         &mut self,
@@ -10834,6 +10864,8 @@ impl<T> ::mpc_runtime::mpc::Model for AsrTrackerUnrolled<T> {
                 soft: None,
             },
         ],
+        penalties: &[],
+        arrays: &[("obstacles", 8usize, &["x", "y", "radius"])],
         mode: ::mpc_runtime::mpc::Mode::Rti,
     };
     fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
@@ -10846,6 +10878,12 @@ impl<T> ::mpc_runtime::mpc::Model for AsrTrackerUnrolled<T> {
         let x: [S; 5usize] = ::core::array::from_fn(|i| x[i]);
         let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
         y.copy_from_slice(&AsrTrackerUnrolled::outputs(&x, &p));
+    }
+    #[allow(unused_variables)]
+    fn penalty<S: ::mpc_runtime::Scalar>(j: usize, x: &[S], p: &[S], entry: &[S]) -> S {
+        let x: [S; 5usize] = ::core::array::from_fn(|i| x[i]);
+        let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
+        panic!("{} has no penalty {j}", "AsrTrackerUnrolled")
     }
 }
 impl AsrTrackerUnrolled {
@@ -22948,7 +22986,7 @@ for AsrTrackerUnrolled<T> {
         &mut self,
         a: &::mpc_runtime::mpc::Arguments<'_, T>,
         decision: &mut [T],
-    ) -> Result<::mpc_runtime::mpc::Status, ::mpc_runtime::mpc::SolveError> {
+    ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
         let lengths = [
             (a.state.len(), 5usize),
             (a.track.len(), 60usize),
@@ -22974,9 +23012,24 @@ for AsrTrackerUnrolled<T> {
         let state = AsrTrackerUnrolledState::from_array(
             ::core::array::from_fn(|i| a.state[i]),
         );
-        let params = AsrTrackerUnrolledParams::from_scalars(
+        let mut params = AsrTrackerUnrolledParams::from_scalars(
             ::core::array::from_fn(|i| a.params[i]),
         );
+        if a.arrays.len() != 1usize {
+            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+        }
+        if a.arrays[0usize].len() % 3usize != 0 {
+            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+        }
+        params.obstacles.clear();
+        for e in a.arrays[0usize].chunks_exact(3usize) {
+            let entry = AsrTrackerUnrolledObstaclesEntry::from_array(
+                ::core::array::from_fn(|i| e[i]),
+            );
+            if params.obstacles.push(entry).is_err() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+        }
         let step = self.solve(&state, &reference, &params)?;
         for (j, m) in step.moves.iter().enumerate() {
             for (i, v) in m.to_array().iter().enumerate() {
@@ -22986,7 +23039,14 @@ for AsrTrackerUnrolled<T> {
         for (s, v) in step.slacks.iter().enumerate() {
             decision[8usize + s] = *v;
         }
-        Ok(step.status)
+        Ok(::mpc_runtime::mpc::Outcome {
+            status: step.status,
+            iterations: step.iterations,
+            qp_iterations: step.qp_iterations,
+            kkt_residual: step.kkt_residual,
+            objective: step.objective,
+            step_length: step.step_length,
+        })
     }
     fn set_moves_flat(
         &mut self,

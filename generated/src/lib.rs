@@ -7,17 +7,26 @@
 //! - [`mass_spring`]: linear, run-time input bounds, soft bounds on a state and an output;
 //! - [`unicycle`]: nonlinear, RK4 with sub-steps, mode `ltv`, tracking declared outputs; also
 //!   as `UnicycleLooped`, its condensing a loop over the stages;
-//! - [`rate_limited`]: increment bounds given at run time.
+//! - [`rate_limited`]: increment bounds given at run time;
+//! - [`obstacle_unicycle`]: nonlinear, obstacle penalties over a run-time array, mode `sqp`;
+//! - [`soft_circle`]: a soft nonlinear constraint (a bounded output), mode `sqp`;
+//! - [`bicycle`]: a nonlinear tracker, mode `rti`.
 #![no_std]
 
 // The expansions are prettyplease's formatting, which the staleness test compares.
 #[rustfmt::skip]
 pub mod asr_tracker;
 #[rustfmt::skip]
+pub mod bicycle;
+#[rustfmt::skip]
 pub mod double_integrator;
 #[rustfmt::skip]
 pub mod mass_spring;
 #[rustfmt::skip]
+pub mod obstacle_unicycle;
+#[rustfmt::skip]
 pub mod rate_limited;
+#[rustfmt::skip]
+pub mod soft_circle;
 #[rustfmt::skip]
 pub mod unicycle;

@@ -321,6 +321,8 @@ impl<T> ::mpc_runtime::mpc::Model for RateLimited<T> {
                 soft: None,
             },
         ],
+        penalties: &[],
+        arrays: &[],
         mode: ::mpc_runtime::mpc::Mode::Qp,
     };
     fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
@@ -333,6 +335,12 @@ impl<T> ::mpc_runtime::mpc::Model for RateLimited<T> {
         let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
         let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
         y.copy_from_slice(&RateLimited::outputs(&x, &p));
+    }
+    #[allow(unused_variables)]
+    fn penalty<S: ::mpc_runtime::Scalar>(j: usize, x: &[S], p: &[S], entry: &[S]) -> S {
+        let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+        let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
+        panic!("{} has no penalty {j}", "RateLimited")
     }
 }
 impl RateLimited {
@@ -2025,7 +2033,7 @@ for RateLimited<T> {
         &mut self,
         a: &::mpc_runtime::mpc::Arguments<'_, T>,
         decision: &mut [T],
-    ) -> Result<::mpc_runtime::mpc::Status, ::mpc_runtime::mpc::SolveError> {
+    ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
         let lengths = [
             (a.state.len(), 2usize),
             (a.track.len(), 24usize),
@@ -2052,6 +2060,9 @@ for RateLimited<T> {
         let params = RateLimitedParams::from_scalars(
             ::core::array::from_fn(|i| a.params[i]),
         );
+        if a.arrays.len() != 0usize {
+            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+        }
         let step = self.solve(&state, &reference, &params)?;
         for (j, m) in step.moves.iter().enumerate() {
             for (i, v) in m.to_array().iter().enumerate() {
@@ -2061,7 +2072,14 @@ for RateLimited<T> {
         for (s, v) in step.slacks.iter().enumerate() {
             decision[8usize + s] = *v;
         }
-        Ok(step.status)
+        Ok(::mpc_runtime::mpc::Outcome {
+            status: step.status,
+            iterations: step.iterations,
+            qp_iterations: step.qp_iterations,
+            kkt_residual: step.kkt_residual,
+            objective: step.objective,
+            step_length: step.step_length,
+        })
     }
     fn set_moves_flat(
         &mut self,

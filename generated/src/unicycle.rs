@@ -512,6 +512,8 @@ impl<T> ::mpc_runtime::mpc::Model for Unicycle<T> {
                 soft: None,
             },
         ],
+        penalties: &[],
+        arrays: &[],
         mode: ::mpc_runtime::mpc::Mode::Ltv,
     };
     fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
@@ -524,6 +526,12 @@ impl<T> ::mpc_runtime::mpc::Model for Unicycle<T> {
         let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
         let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
         y.copy_from_slice(&Unicycle::outputs(&x, &p));
+    }
+    #[allow(unused_variables)]
+    fn penalty<S: ::mpc_runtime::Scalar>(j: usize, x: &[S], p: &[S], entry: &[S]) -> S {
+        let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+        panic!("{} has no penalty {j}", "Unicycle")
     }
 }
 impl Unicycle {
@@ -3695,7 +3703,7 @@ for Unicycle<T> {
         &mut self,
         a: &::mpc_runtime::mpc::Arguments<'_, T>,
         decision: &mut [T],
-    ) -> Result<::mpc_runtime::mpc::Status, ::mpc_runtime::mpc::SolveError> {
+    ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
         let lengths = [
             (a.state.len(), 3usize),
             (a.track.len(), 45usize),
@@ -3722,6 +3730,9 @@ for Unicycle<T> {
         let params = UnicycleParams::from_scalars(
             ::core::array::from_fn(|i| a.params[i]),
         );
+        if a.arrays.len() != 0usize {
+            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+        }
         let step = self.solve(&state, &reference, &params)?;
         for (j, m) in step.moves.iter().enumerate() {
             for (i, v) in m.to_array().iter().enumerate() {
@@ -3731,7 +3742,14 @@ for Unicycle<T> {
         for (s, v) in step.slacks.iter().enumerate() {
             decision[6usize + s] = *v;
         }
-        Ok(step.status)
+        Ok(::mpc_runtime::mpc::Outcome {
+            status: step.status,
+            iterations: step.iterations,
+            qp_iterations: step.qp_iterations,
+            kkt_residual: step.kkt_residual,
+            objective: step.objective,
+            step_length: step.step_length,
+        })
     }
     fn set_moves_flat(
         &mut self,
@@ -4263,6 +4281,8 @@ impl<T> ::mpc_runtime::mpc::Model for UnicycleLooped<T> {
                 soft: None,
             },
         ],
+        penalties: &[],
+        arrays: &[],
         mode: ::mpc_runtime::mpc::Mode::Ltv,
     };
     fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
@@ -4275,6 +4295,12 @@ impl<T> ::mpc_runtime::mpc::Model for UnicycleLooped<T> {
         let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
         let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
         y.copy_from_slice(&UnicycleLooped::outputs(&x, &p));
+    }
+    #[allow(unused_variables)]
+    fn penalty<S: ::mpc_runtime::Scalar>(j: usize, x: &[S], p: &[S], entry: &[S]) -> S {
+        let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+        panic!("{} has no penalty {j}", "UnicycleLooped")
     }
 }
 impl UnicycleLooped {
@@ -5626,7 +5652,7 @@ for UnicycleLooped<T> {
         &mut self,
         a: &::mpc_runtime::mpc::Arguments<'_, T>,
         decision: &mut [T],
-    ) -> Result<::mpc_runtime::mpc::Status, ::mpc_runtime::mpc::SolveError> {
+    ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
         let lengths = [
             (a.state.len(), 3usize),
             (a.track.len(), 45usize),
@@ -5655,6 +5681,9 @@ for UnicycleLooped<T> {
         let params = UnicycleLoopedParams::from_scalars(
             ::core::array::from_fn(|i| a.params[i]),
         );
+        if a.arrays.len() != 0usize {
+            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+        }
         let step = self.solve(&state, &reference, &params)?;
         for (j, m) in step.moves.iter().enumerate() {
             for (i, v) in m.to_array().iter().enumerate() {
@@ -5664,7 +5693,14 @@ for UnicycleLooped<T> {
         for (s, v) in step.slacks.iter().enumerate() {
             decision[6usize + s] = *v;
         }
-        Ok(step.status)
+        Ok(::mpc_runtime::mpc::Outcome {
+            status: step.status,
+            iterations: step.iterations,
+            qp_iterations: step.qp_iterations,
+            kkt_residual: step.kkt_residual,
+            objective: step.objective,
+            step_length: step.step_length,
+        })
     }
     fn set_moves_flat(
         &mut self,

@@ -214,6 +214,11 @@ pub struct Description {
     pub input_rate_weight: &'static [f64],
     /// Bounds, in declaration order.
     pub bounds: &'static [Bound],
+    /// Stage penalties (on `x_1..x_Np`), in declaration order: the run-time array each sums
+    /// over (its index in [`Description::arrays`]), if any.
+    pub penalties: &'static [Option<usize>],
+    /// Run-time arrays: name, capacity, field names.
+    pub arrays: &'static [(&'static str, usize, &'static [&'static str])],
     /// The solver mode.
     pub mode: Mode,
 }
@@ -244,6 +249,8 @@ pub trait Model {
     fn step_into<S: crate::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]);
     /// The declared outputs at `x`.
     fn outputs_into<S: crate::Scalar>(x: &[S], p: &[S], y: &mut [S]);
+    /// Penalty `j` at `x` for one entry of its array (`entry` empty for a penalty without).
+    fn penalty<S: crate::Scalar>(j: usize, x: &[S], p: &[S], entry: &[S]) -> S;
 }
 
 /// The arguments of one solve as flat slices (see [`Controller`]).
@@ -257,8 +264,27 @@ pub struct Arguments<'a, T> {
     pub input_reference: &'a [T],
     /// The input applied before this step (`INPUTS` values).
     pub previous_input: &'a [T],
-    /// The scalar run-time parameters (`PARAMS` values); run-time arrays are left empty.
+    /// The scalar run-time parameters (`PARAMS` values).
     pub params: &'a [T],
+    /// Per run-time array, the entries in use, their fields one after the other.
+    pub arrays: &'a [&'a [T]],
+}
+
+/// What a solve reports besides its decision vector (see the generated `Step`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Outcome<T> {
+    /// How it ended.
+    pub status: Status,
+    /// Linearisations solved as QPs.
+    pub iterations: usize,
+    /// QP working-set changes.
+    pub qp_iterations: usize,
+    /// The scaled KKT residual.
+    pub kkt_residual: T,
+    /// The objective of the returned moves.
+    pub objective: T,
+    /// The last line-search step.
+    pub step_length: T,
 }
 
 /// A generated controller seen through flat slices, for code that works with any
@@ -271,7 +297,7 @@ pub trait Controller<T> {
         &mut self,
         args: &Arguments<'_, T>,
         decision: &mut [T],
-    ) -> Result<Status, SolveError>;
+    ) -> Result<Outcome<T>, SolveError>;
     /// Sets the moves the next solve starts from (`MOVES` moves of `INPUTS` values, flat).
     fn set_moves_flat(&mut self, moves: &[T]) -> Result<(), SolveError>;
     /// Forgets the previous solution.

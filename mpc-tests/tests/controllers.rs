@@ -9,7 +9,7 @@ use mpc_generated::double_integrator::*;
 use mpc_generated::mass_spring::*;
 use mpc_generated::rate_limited::*;
 use mpc_generated::unicycle::*;
-use mpc_runtime::mpc::{Arguments, Controller, Model, SolveError};
+use mpc_runtime::mpc::{Arguments, Controller, Model, Outcome, SolveError};
 use mpc_runtime::reference::mpc::{StepData, solve as witness};
 use mpc_runtime::reference::qp::ReferenceStatus;
 use proptest::prelude::*;
@@ -26,6 +26,7 @@ pub(crate) struct Case {
     pub(crate) previous_input: Vec<f64>,
     pub(crate) params: Vec<f64>,
     pub(crate) previous_moves: Vec<Vec<f64>>,
+    pub(crate) arrays: Vec<Vec<Vec<f64>>>,
 }
 
 impl Case {
@@ -37,6 +38,7 @@ impl Case {
             previous_input: self.previous_input.clone(),
             params: self.params.clone(),
             previous_moves: self.previous_moves.clone(),
+            arrays: self.arrays.clone(),
         }
     }
 }
@@ -138,20 +140,35 @@ pub(crate) fn solve<C: Model + Controller<f64>>(
     c: &mut C,
     case: &Case,
 ) -> Result<Vec<f64>, SolveError> {
+    solve_outcome(c, case).map(|(z, _)| z)
+}
+
+/// [`solve`], with what the solve reported.
+pub(crate) fn solve_outcome<C: Model + Controller<f64>>(
+    c: &mut C,
+    case: &Case,
+) -> Result<(Vec<f64>, Outcome<f64>), SolveError> {
     let moves: Vec<f64> = case.previous_moves.iter().flatten().copied().collect();
     c.set_moves_flat(&moves)?;
     let track: Vec<f64> = case.track.iter().flatten().copied().collect();
+    let flat: Vec<Vec<f64>> = case
+        .arrays
+        .iter()
+        .map(|a| a.iter().flatten().copied().collect())
+        .collect();
+    let arrays: Vec<&[f64]> = flat.iter().map(|a| a.as_slice()).collect();
     let args = Arguments {
         state: &case.state,
         track: &track,
         input_reference: &case.input_reference,
         previous_input: &case.previous_input,
         params: &case.params,
+        arrays: &arrays,
     };
     let n = C::DESCRIPTION.inputs.len() * C::DESCRIPTION.control + C::DESCRIPTION.slacks();
     let mut z = vec![0.0; n];
-    c.solve_flat(&args, &mut z)?;
-    Ok(z)
+    let outcome = c.solve_flat(&args, &mut z)?;
+    Ok((z, outcome))
 }
 
 // --- Hand-written models -------------------------------------------------------------
@@ -241,6 +258,7 @@ fn double_integrator_agrees_with_the_witness() {
             previous_input: vec![0.0],
             params: vec![],
             previous_moves: moves.into_iter().map(|m| vec![m]).collect(),
+            arrays: vec![],
         });
     let t = agree(200, strategy, &mut *c);
     assert!(
@@ -270,6 +288,7 @@ fn mass_spring_agrees_with_the_witness() {
             previous_input: vec![uprev * params[0]],
             previous_moves: moves.into_iter().map(|m| vec![m * params[0]]).collect(),
             params,
+            arrays: vec![],
         });
     let t = agree(200, strategy, &mut *c);
     assert!(
@@ -307,6 +326,7 @@ fn unicycle_cases() -> impl Strategy<Value = Case> {
                 previous_input: uprev,
                 params: vec![],
                 previous_moves,
+                arrays: vec![],
             },
         )
 }
@@ -342,6 +362,7 @@ fn rate_limited_agrees_with_the_witness() {
             previous_input: uprev,
             params: vec![dq],
             previous_moves,
+            arrays: vec![],
         });
     let t = agree(200, strategy, &mut *c);
     assert!(

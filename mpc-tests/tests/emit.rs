@@ -102,6 +102,7 @@ fn asr_cases() -> impl Strategy<Value = crate::controllers::Case> {
             previous_input: previous_moves[0].clone(),
             params: vec![u_max],
             previous_moves,
+            arrays: vec![vec![]],
         })
 }
 

@@ -32,6 +32,8 @@ pub struct StepData {
     pub params: Vec<f64>,
     /// The previous solution's moves (the linearisation point, after the shift).
     pub previous_moves: Vec<Vec<f64>>,
+    /// The run-time arrays' entries in use: per array, per entry, its fields.
+    pub arrays: Vec<Vec<Vec<f64>>>,
 }
 
 /// The witness's answer.
@@ -138,16 +140,151 @@ fn linearize<M: Model>(
     (next, a, b)
 }
 
-/// Builds and solves one step of controller `M`'s problem.
+/// The previous moves shifted by one stage, the last held: the one-iteration modes'
+/// linearisation point and the SQP's start.
+pub fn shifted(data: &StepData) -> Vec<Vec<f64>> {
+    let nc = data.previous_moves.len();
+    (0..nc)
+        .map(|j| data.previous_moves[(j + 1).min(nc - 1)].clone())
+        .collect()
+}
+
+/// Builds and solves one step of controller `M`'s problem, linearised along the previous
+/// moves shifted by one stage (what modes `qp`, `ltv` and `rti` solve).
 pub fn solve<M: Model>(data: &StepData) -> StepSolution {
+    solve_at::<M>(data, &shifted(data))
+}
+
+/// The step's uncondensed QP linearised along `moves` (one per move), solved by Clarabel.
+pub fn solve_at<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> StepSolution {
+    let (qp, layout) = build::<M>(data, moves);
+    let solution = solve_qp(&qp);
+    let zq = &solution.z;
+    let mut z: Vec<f64> = (0..layout.nc)
+        .flat_map(|j| (0..layout.nu).map(move |i| (j, i)))
+        .map(|(j, i)| zq[layout.ui(j, i)])
+        .collect();
+    z.extend((0..layout.nslack).map(|s| zq[layout.si(s)]));
+    let states = (1..=layout.np)
+        .map(|k| (0..layout.ns).map(|i| zq[layout.xi(k, i)]).collect())
+        .collect();
+    let active = active_counts(&M::DESCRIPTION, &qp, zq, data);
+    StepSolution {
+        status: solution.status.clone(),
+        z,
+        states,
+        qp,
+        solution,
+        active,
+    }
+}
+
+/// Where each variable sits in the uncondensed QP.
+#[derive(Clone, Copy, Debug)]
+struct Layout {
+    ns: usize,
+    nu: usize,
+    np: usize,
+    nc: usize,
+    nslack: usize,
+}
+
+impl Layout {
+    /// State `i` of `x_k`, `k = 1..Np`.
+    fn xi(&self, k: usize, i: usize) -> usize {
+        (k - 1) * self.ns + i
+    }
+    /// Input `i` of `u_k`, `k = 0..Np-1`.
+    fn ui(&self, k: usize, i: usize) -> usize {
+        self.ns * self.np + k * self.nu + i
+    }
+    /// Slack `s`.
+    fn si(&self, s: usize) -> usize {
+        self.ns * self.np + self.nu * self.np + s
+    }
+}
+
+/// Penalty `j`'s value and gradient in `x` (dual numbers) for one entry.
+fn penalty_gradient<M: Model>(j: usize, x: &[f64], p: &[f64], entry: &[f64]) -> (f64, Vec<f64>) {
+    let pd: Vec<Dual<f64>> = p.iter().map(|v| Dual::constant(*v)).collect();
+    let ed: Vec<Dual<f64>> = entry.iter().map(|v| Dual::constant(*v)).collect();
+    let value = M::penalty(j, x, p, entry);
+    let grad = (0..x.len())
+        .map(|seed| {
+            let xd: Vec<Dual<f64>> = x
+                .iter()
+                .enumerate()
+                .map(|(i, v)| {
+                    if i == seed {
+                        Dual::variable(*v)
+                    } else {
+                        Dual::constant(*v)
+                    }
+                })
+                .collect();
+            M::penalty(j, &xd, &pd, &ed).eps
+        })
+        .collect();
+    (value, grad)
+}
+
+/// The entries a penalty sums over (one empty entry for a penalty without an array).
+fn entries<'a>(d: &Description, data: &'a StepData, j: usize) -> Vec<&'a [f64]> {
+    match d.penalties[j] {
+        Some(a) => data.arrays[a].iter().map(|e| e.as_slice()).collect(),
+        None => vec![&[]],
+    }
+}
+
+/// The penalties at `x`: value, gradient, and the positive semidefinite part of the Hessian
+/// (central differences of the exact gradient, then a symmetric eigendecomposition).
+fn penalties_at<M: Model>(data: &StepData, x: &[f64]) -> (f64, Vec<f64>, Vec<Vec<f64>>) {
+    let d = M::DESCRIPTION;
+    let ns = x.len();
+    let p = &data.params;
+    let (mut value, mut grad) = (0.0, vec![0.0; ns]);
+    let mut hess = nalgebra::DMatrix::<f64>::zeros(ns, ns);
+    for j in 0..d.penalties.len() {
+        for e in entries(&d, data, j) {
+            let (v, g) = penalty_gradient::<M>(j, x, p, e);
+            value += v;
+            let mut h = nalgebra::DMatrix::<f64>::zeros(ns, ns);
+            for c in 0..ns {
+                let step = 1e-5 * x[c].abs().max(1.0);
+                let (mut xp, mut xm) = (x.to_vec(), x.to_vec());
+                xp[c] += step;
+                xm[c] -= step;
+                let (gp, gm) = (
+                    penalty_gradient::<M>(j, &xp, p, e).1,
+                    penalty_gradient::<M>(j, &xm, p, e).1,
+                );
+                for r in 0..ns {
+                    h[(r, c)] = (gp[r] - gm[r]) / (2.0 * step);
+                }
+            }
+            let h = (&h + h.transpose()) * 0.5;
+            let eig = h.symmetric_eigen();
+            let clipped = eig.eigenvalues.map(|l| l.max(0.0));
+            hess += &eig.eigenvectors
+                * nalgebra::DMatrix::from_diagonal(&clipped)
+                * eig.eigenvectors.transpose();
+            for i in 0..ns {
+                grad[i] += g[i];
+            }
+        }
+    }
+    let hess = (0..ns)
+        .map(|r| (0..ns).map(|c| hess[(r, c)]).collect())
+        .collect();
+    (value, grad, hess)
+}
+
+/// The uncondensed QP of one step, linearised along `moves`.
+fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout) {
     let d: Description = M::DESCRIPTION;
     let (ns, nu, np, nc) = (d.states.len(), d.inputs.len(), d.prediction, d.control);
     let p = &data.params;
-    // The linearisation point: the previous moves shifted by one stage, then simulated.
-    let shifted: Vec<&Vec<f64>> = (0..nc)
-        .map(|j| &data.previous_moves[(j + 1).min(nc - 1)])
-        .collect();
-    let stage_input = |k: usize| shifted[k.min(nc - 1)];
+    let stage_input = |k: usize| &moves[k.min(nc - 1)];
     let mut xbar = vec![data.state.clone()];
     let mut jac = Vec::with_capacity(np);
     for k in 0..np {
@@ -157,9 +294,16 @@ pub fn solve<M: Model>(data: &StepData) -> StepSolution {
     }
     // Variables.
     let nslack = d.slacks();
-    let xi = |k: usize, i: usize| (k - 1) * ns + i; // k = 1..Np
-    let ui = |k: usize, i: usize| ns * np + k * nu + i; // k = 0..Np-1
-    let si = |s: usize| ns * np + nu * np + s;
+    let layout = Layout {
+        ns,
+        nu,
+        np,
+        nc,
+        nslack,
+    };
+    let xi = |k: usize, i: usize| layout.xi(k, i);
+    let ui = |k: usize, i: usize| layout.ui(k, i);
+    let si = |s: usize| layout.si(s);
     let n = ns * np + nu * np + nslack;
     let mut h = vec![vec![0.0; n]; n];
     let mut g = vec![0.0; n];
@@ -188,6 +332,21 @@ pub fn solve<M: Model>(data: &StepData) -> StepSolution {
                 for j in 0..ns {
                     h[xi(k, i)][xi(k, j)] += 2.0 * w * c[i] * c[j];
                 }
+            }
+        }
+    }
+    // Penalties, by generalised Gauss-Newton at xbar_k: phi + q'(x - xbar) + 1/2 (x -
+    // xbar)' P (x - xbar), P the positive semidefinite part of the Hessian.
+    if !d.penalties.is_empty() {
+        for k in 1..=np {
+            let (_, q, hp) = penalties_at::<M>(data, &xbar[k]);
+            for i in 0..ns {
+                let mut px = 0.0;
+                for j in 0..ns {
+                    h[xi(k, i)][xi(k, j)] += hp[i][j];
+                    px += hp[i][j] * xbar[k][j];
+                }
+                g[xi(k, i)] += q[i] - px;
             }
         }
     }
@@ -295,25 +454,7 @@ pub fn solve<M: Model>(data: &StepData) -> StepSolution {
         lba: rows.iter().map(|r| r.1).collect(),
         uba: rows.iter().map(|r| r.2).collect(),
     };
-    let solution = solve_qp(&qp);
-    let zq = &solution.z;
-    let mut z: Vec<f64> = (0..nc)
-        .flat_map(|j| (0..nu).map(move |i| (j, i)))
-        .map(|(j, i)| zq[ui(j, i)])
-        .collect();
-    z.extend((0..nslack).map(|s| zq[si(s)]));
-    let states = (1..=np)
-        .map(|k| (0..ns).map(|i| zq[xi(k, i)]).collect())
-        .collect();
-    let active = active_counts(&d, &qp, zq, data);
-    StepSolution {
-        status: solution.status.clone(),
-        z,
-        states,
-        qp,
-        solution,
-        active,
-    }
+    (qp, layout)
 }
 
 fn active_counts(d: &Description, qp: &DenseQpData, z: &[f64], data: &StepData) -> ActiveCounts {
@@ -359,4 +500,223 @@ fn active_counts(d: &Description, qp: &DenseQpData, z: &[f64], data: &StepData) 
         }
     }
     counts
+}
+
+/// The value of quantity `q` at `x`.
+fn value_of<M: Model>(q: Quantity, x: &[f64], p: &[f64]) -> f64 {
+    match q {
+        Quantity::State(i) => x[i],
+        Quantity::Output(k) => {
+            let mut y = vec![0.0; M::DESCRIPTION.outputs.len()];
+            M::outputs_into(x, p, &mut y);
+            y[k]
+        }
+        Quantity::Input(_) | Quantity::InputRate(_) => unreachable!("not a function of x"),
+    }
+}
+
+/// The objective of `moves` (one per move) from the step's state: the model simulated,
+/// tracking and terminal terms, soft bounds at their violations, penalties, input and
+/// increment terms. The witness's own evaluation, for its line search and the checks.
+pub fn objective<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> f64 {
+    let d = M::DESCRIPTION;
+    let (ns, nu, np, nc) = (d.states.len(), d.inputs.len(), d.prediction, d.control);
+    let p = &data.params;
+    let mut x = data.state.clone();
+    let mut cost = 0.0;
+    for k in 1..=np {
+        let mut next = vec![0.0; ns];
+        M::step_into(&x, &moves[(k - 1).min(nc - 1)], p, &mut next);
+        x = next;
+        let terms = d.track.iter().chain(if k == np { d.terminal } else { &[] });
+        for (q, w) in terms {
+            let col = d
+                .reference_column(*q)
+                .expect("tracked quantities have a column");
+            let e = value_of::<M>(*q, &x, p) - data.track[k - 1][col];
+            cost += w * e * e;
+        }
+        for b in d.bounds {
+            let Some(w) = b.soft else { continue };
+            let y = value_of::<M>(b.quantity, &x, p);
+            for v in [
+                b.lower.value(p).map(|lo| lo - y),
+                b.upper.value(p).map(|hi| y - hi),
+            ]
+            .into_iter()
+            .flatten()
+            {
+                if v > 0.0 {
+                    cost += w * v + w * SOFT_L2_PER_L1 * v * v;
+                }
+            }
+        }
+        for j in 0..d.penalties.len() {
+            for e in entries(&d, data, j) {
+                cost += M::penalty(j, &x, p, e);
+            }
+        }
+    }
+    for j in 0..nc {
+        for i in 0..nu {
+            let e = moves[j][i] - data.input_reference[i];
+            let prev = if j == 0 {
+                data.previous_input[i]
+            } else {
+                moves[j - 1][i]
+            };
+            let r = moves[j][i] - prev;
+            cost += d.input_weight[i] * e * e + d.input_rate_weight[i] * r * r;
+        }
+    }
+    cost
+}
+
+/// The QP at `moves`, Clarabel's solution of it, and the QP's point for `moves` itself:
+/// the simulated states, the inputs stage by stage, the smallest slacks.
+fn qp_at<M: Model>(
+    data: &StepData,
+    moves: &[Vec<f64>],
+) -> (DenseQpData, Layout, ReferenceQpSolution, Vec<f64>) {
+    let (qp, l) = build::<M>(data, moves);
+    let solution = solve_qp(&qp);
+    let n = qp.n();
+    let mut z0 = vec![0.0; n];
+    let mut x = data.state.clone();
+    for k in 0..l.np {
+        let u = &moves[k.min(l.nc - 1)];
+        for i in 0..l.nu {
+            z0[l.ui(k, i)] = u[i];
+        }
+        let mut next = vec![0.0; l.ns];
+        M::step_into(&x, u, &data.params, &mut next);
+        x = next;
+        for i in 0..l.ns {
+            z0[l.xi(k + 1, i)] = x[i];
+        }
+    }
+    for s in 0..l.nslack {
+        let v = l.si(s);
+        let Some(r) = qp.a.iter().position(|row| row[v] != 0.0) else {
+            continue;
+        };
+        let value: f64 = (0..n).filter(|j| *j != v).map(|j| qp.a[r][j] * z0[j]).sum();
+        let miss = if qp.uba[r].is_finite() {
+            value - qp.uba[r]
+        } else {
+            qp.lba[r] - value
+        };
+        z0[v] = miss.max(0.0);
+    }
+    (qp, l, solution, z0)
+}
+
+/// The scaled KKT residual at `z` with multipliers (`Hz + g + y_b + A'y_r = 0`):
+/// stationarity and complementarity over `max(1, |Hz + g|)`, and the largest violation.
+fn residual(qp: &DenseQpData, z: &[f64], y_bounds: &[f64], y_rows: &[f64]) -> f64 {
+    let n = qp.n();
+    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+    let grad: Vec<f64> = (0..n).map(|i| dot(&qp.h[i], z) + qp.g[i]).collect();
+    let scale = grad.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+    let mut stat = grad.clone();
+    for i in 0..n {
+        stat[i] += y_bounds[i];
+    }
+    let mut compl = 0.0f64;
+    let mut primal = 0.0f64;
+    let mut side = |y: f64, v: f64, lo: f64, hi: f64| {
+        if y > 0.0 && hi.is_finite() {
+            compl = compl.max(y * (hi - v).max(0.0));
+        }
+        if y < 0.0 && lo.is_finite() {
+            compl = compl.max(-y * (v - lo).max(0.0));
+        }
+        primal = primal.max((lo - v).max(v - hi));
+    };
+    for i in 0..n {
+        side(y_bounds[i], z[i], qp.lb[i], qp.ub[i]);
+    }
+    for (r, row) in qp.a.iter().enumerate() {
+        for i in 0..n {
+            stat[i] += row[i] * y_rows[r];
+        }
+        side(y_rows[r], dot(row, z), qp.lba[r], qp.uba[r]);
+    }
+    let stat = stat.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    (stat.max(compl) / scale).max(primal)
+}
+
+/// The witness's KKT residual of the step's problem at `moves`: its QP built there
+/// (uncondensed, dual-number derivatives), solved by Clarabel for the multipliers, and the
+/// residual of `moves`' own point with them.
+pub fn kkt_residual<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> f64 {
+    let (qp, _, solution, z0) = qp_at::<M>(data, moves);
+    residual(&qp, &z0, &solution.y_bounds, &solution.y_rows)
+}
+
+/// The witness's SQP answer.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SqpSolution {
+    /// The moves.
+    pub moves: Vec<Vec<f64>>,
+    /// Their objective.
+    pub objective: f64,
+    /// Iterations taken.
+    pub iterations: usize,
+    /// The KKT residual at the answer.
+    pub kkt_residual: f64,
+}
+
+/// The witness's own SQP from `start` (one entry per move): uncondensed Clarabel sub-QPs at
+/// the current moves, a backtracking line search on [`objective`] along the QP's step in
+/// the moves, until [`kkt_residual`] is at most `tol` or `max_iter` iterations.
+pub fn sqp<M: Model>(
+    data: &StepData,
+    start: &[Vec<f64>],
+    max_iter: usize,
+    tol: f64,
+) -> SqpSolution {
+    let mut moves = start.to_vec();
+    let mut merit = objective::<M>(data, &moves);
+    let mut kkt = f64::INFINITY;
+    let mut iterations = 0;
+    while iterations < max_iter {
+        let (qp, l, solution, z0) = qp_at::<M>(data, &moves);
+        kkt = residual(&qp, &z0, &solution.y_bounds, &solution.y_rows);
+        if kkt <= tol || solution.status != ReferenceStatus::Solved {
+            break;
+        }
+        let target: Vec<Vec<f64>> = (0..l.nc)
+            .map(|j| (0..l.nu).map(|i| solution.z[l.ui(j, i)]).collect())
+            .collect();
+        let predicted = qp.objective(&z0) - qp.objective(&solution.z);
+        let mut alpha = 1.0;
+        loop {
+            let trial: Vec<Vec<f64>> = moves
+                .iter()
+                .zip(&target)
+                .map(|(m, t)| m.iter().zip(t).map(|(a, b)| a + alpha * (b - a)).collect())
+                .collect();
+            let value = objective::<M>(data, &trial);
+            if value <= merit - 1e-4 * alpha * predicted
+                || predicted <= 1e-13 * (1.0 + merit.abs())
+                || alpha < 1e-9
+            {
+                moves = trial;
+                merit = value;
+                break;
+            }
+            alpha *= 0.5;
+        }
+        iterations += 1;
+    }
+    if iterations == max_iter {
+        kkt = kkt_residual::<M>(data, &moves);
+    }
+    SqpSolution {
+        moves,
+        objective: merit,
+        iterations,
+        kkt_residual: kkt,
+    }
 }

@@ -3,7 +3,7 @@
 //! the controller with its condensed-QP solver ([`solver`]).
 
 mod code;
-mod records;
+pub(crate) mod records;
 mod solver;
 
 use proc_macro2::TokenStream;
@@ -43,6 +43,29 @@ pub fn controller(model: &Model) -> syn::Result<TokenStream> {
     let records = records::records(model, &layout);
     let model_fns = functions.emit(model);
     let description = description(model, &layout);
+    let npen = functions.penalties.len();
+    let name_text = model.name.to_string();
+    let name = &model.name;
+    let penalty_arms: Vec<TokenStream> = functions
+        .penalties
+        .iter()
+        .enumerate()
+        .map(|(j, pf)| {
+            let f = format_ident!("penalty{}", j);
+            let nf = pf.fields;
+            quote!(#j => #name::#f(&x, &p, &::core::array::from_fn::<S, #nf, _>(|i| entry[i])).0,)
+        })
+        .collect();
+    let penalty_body = if npen == 0 {
+        quote!(panic!("{} has no penalty {j}", #name_text))
+    } else {
+        quote! {
+            match j {
+                #( #penalty_arms )*
+                _ => panic!("penalty {j} of {}", #npen),
+            }
+        }
+    };
     let solver = solver::solver(model, &layout, &functions)?;
     let (solver_fields, solver_impl) = (&solver.fields, &solver.items);
     let name = &model.name;
@@ -107,6 +130,13 @@ pub fn controller(model: &Model) -> syn::Result<TokenStream> {
                 let x: [S; #ns] = ::core::array::from_fn(|i| x[i]);
                 let p: [S; #np] = ::core::array::from_fn(|i| p[i]);
                 y.copy_from_slice(&#name::outputs(&x, &p));
+            }
+
+            #[allow(unused_variables)]
+            fn penalty<S: ::mpc_runtime::Scalar>(j: usize, x: &[S], p: &[S], entry: &[S]) -> S {
+                let x: [S; #ns] = ::core::array::from_fn(|i| x[i]);
+                let p: [S; #np] = ::core::array::from_fn(|i| p[i]);
+                #penalty_body
             }
         }
 
@@ -198,7 +228,11 @@ impl ModelFunctions {
                 .iter()
                 .zip(&model.penalties)
                 .map(|(d, p)| {
-                    let first = d.fields.first().map_or(0, |f| f.index());
+                    // The input number of the entry's first field.
+                    let first = d.fields.first().map_or(0, |f| match g.node(*f) {
+                        crate::symbolic::Node::Input(k) => k as usize,
+                        _ => unreachable!("fields are graph inputs"),
+                    });
                     let outputs: Vec<_> = std::iter::once(d.value)
                         .chain(d.grad.iter().copied())
                         .chain(d.hess.iter().copied())
@@ -370,6 +404,21 @@ fn description(model: &Model, layout: &Layout) -> TokenStream {
     let (params, outputs) = (strings(&scalars), strings(&outputs));
     let (track, terminal) = (weighted(&model.cost.track), weighted(&model.cost.terminal));
     let (iw, rw) = (&layout.input_weight, &layout.rate_weight);
+    let penalties = model.penalties.iter().map(|p| match &p.over {
+        Some((k, _)) => quote!(Some(#k)),
+        None => quote!(None),
+    });
+    let arrays = model.runtime.iter().filter_map(|r| match r {
+        Runtime::Array {
+            name,
+            capacity,
+            fields,
+        } => {
+            let (name, fields) = (name.to_string(), fields.iter().map(|f| f.to_string()));
+            Some(quote!((#name, #capacity, &[ #( #fields ),* ])))
+        }
+        Runtime::Scalar(_) => None,
+    });
     let (np, nc) = (layout.np, layout.nc);
     quote! {
         #rt::Description {
@@ -386,6 +435,8 @@ fn description(model: &Model, layout: &Layout) -> TokenStream {
             input_weight: &[ #( #iw ),* ],
             input_rate_weight: &[ #( #rw ),* ],
             bounds: &[ #( #bounds ),* ],
+            penalties: &[ #( #penalties ),* ],
+            arrays: &[ #( #arrays ),* ],
             mode: #mode,
         }
     }

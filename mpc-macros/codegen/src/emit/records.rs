@@ -46,7 +46,7 @@ fn record(ty: &Ident, fields: &[Ident], doc: &str, vis: &syn::Visibility) -> Tok
     }
 }
 
-fn camel(name: &Ident) -> String {
+pub(crate) fn camel(name: &Ident) -> String {
     name.to_string()
         .split('_')
         .map(|w| {

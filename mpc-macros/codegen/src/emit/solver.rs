@@ -1203,6 +1203,39 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
     };
     let nr = layout.reference.len();
     let track_len = np * nr;
+    let array_list: Vec<(syn::Ident, usize)> = model
+        .runtime
+        .iter()
+        .filter_map(|r| match r {
+            crate::model::Runtime::Array { name, fields, .. } => Some((name.clone(), fields.len())),
+            crate::model::Runtime::Scalar(_) => None,
+        })
+        .collect();
+    let narrays = array_list.len();
+    let params_mut = if narrays > 0 {
+        quote!(mut)
+    } else {
+        TokenStream::new()
+    };
+    let fill_arrays: TokenStream = array_list
+        .iter()
+        .enumerate()
+        .map(|(k, (name, nf))| {
+            let entry = format_ident!("{}{}Entry", model.name, crate::emit::records::camel(name));
+            quote! {
+                if a.arrays[#k].len() % #nf != 0 {
+                    return Err(#rt::mpc::SolveError::Dimensions);
+                }
+                params.#name.clear();
+                for e in a.arrays[#k].chunks_exact(#nf) {
+                    let entry = #entry::from_array(::core::array::from_fn(|i| e[i]));
+                    if params.#name.push(entry).is_err() {
+                        return Err(#rt::mpc::SolveError::Dimensions);
+                    }
+                }
+            }
+        })
+        .collect();
     let npar = f.params;
     let flat = quote! {
         // Index arithmetic over the emitted sizes (`j * 1 + i` for one input).
@@ -1212,7 +1245,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 &mut self,
                 a: &#rt::mpc::Arguments<'_, T>,
                 decision: &mut [T],
-            ) -> Result<#rt::mpc::Status, #rt::mpc::SolveError> {
+            ) -> Result<#rt::mpc::Outcome<T>, #rt::mpc::SolveError> {
                 let lengths = [
                     (a.state.len(), #ns),
                     (a.track.len(), #track_len),
@@ -1230,7 +1263,11 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                     previous_input: #input::from_array(::core::array::from_fn(|i| a.previous_input[i])),
                 };
                 let state = #state::from_array(::core::array::from_fn(|i| a.state[i]));
-                let params = #params::from_scalars(::core::array::from_fn(|i| a.params[i]));
+                let #params_mut params = #params::from_scalars(::core::array::from_fn(|i| a.params[i]));
+                if a.arrays.len() != #narrays {
+                    return Err(#rt::mpc::SolveError::Dimensions);
+                }
+                #fill_arrays
                 let step = self.solve(&state, &reference, &params)?;
                 for (j, m) in step.moves.iter().enumerate() {
                     for (i, v) in m.to_array().iter().enumerate() {
@@ -1240,7 +1277,14 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 for (s, v) in step.slacks.iter().enumerate() {
                     decision[#nuc + s] = *v;
                 }
-                Ok(step.status)
+                Ok(#rt::mpc::Outcome {
+                    status: step.status,
+                    iterations: step.iterations,
+                    qp_iterations: step.qp_iterations,
+                    kkt_residual: step.kkt_residual,
+                    objective: step.objective,
+                    step_length: step.step_length,
+                })
             }
 
             fn set_moves_flat(&mut self, moves: &[T]) -> Result<(), #rt::mpc::SolveError> {
