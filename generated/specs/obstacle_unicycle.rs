@@ -29,6 +29,6 @@ mpc_macros::mpc! {
             0 <= v <= 1;
             -1.5 <= w <= 1.5;
         }
-        solver sqp(max_iter = 60, tol = 1e-10);
+        solver sqp(max_iter = 200, tol = 1e-9);
     }
 }

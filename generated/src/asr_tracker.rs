@@ -6636,7 +6636,7 @@ for AsrTracker<T> {
         if a.arrays.len() != 1usize {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
-        if a.arrays[0usize].len() % 3usize != 0 {
+        if !a.arrays[0usize].len().is_multiple_of(3usize) {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
         params.obstacles.clear();
@@ -23018,7 +23018,7 @@ for AsrTrackerUnrolled<T> {
         if a.arrays.len() != 1usize {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
-        if a.arrays[0usize].len() % 3usize != 0 {
+        if !a.arrays[0usize].len().is_multiple_of(3usize) {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
         params.obstacles.clear();

@@ -5488,7 +5488,7 @@ for Bicycle<T> {
         let params = BicycleParams::from_scalars(
             ::core::array::from_fn(|i| a.params[i]),
         );
-        if a.arrays.len() != 0usize {
+        if !a.arrays.is_empty() {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
         let step = self.solve(&state, &reference, &params)?;

@@ -1619,7 +1619,7 @@ for DoubleIntegrator<T> {
         let params = DoubleIntegratorParams::from_scalars(
             ::core::array::from_fn(|i| a.params[i]),
         );
-        if a.arrays.len() != 0usize {
+        if !a.arrays.is_empty() {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
         let step = self.solve(&state, &reference, &params)?;

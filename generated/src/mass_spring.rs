@@ -3673,7 +3673,7 @@ for MassSpring<T> {
         let params = MassSpringParams::from_scalars(
             ::core::array::from_fn(|i| a.params[i]),
         );
-        if a.arrays.len() != 0usize {
+        if !a.arrays.is_empty() {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
         let step = self.solve(&state, &reference, &params)?;

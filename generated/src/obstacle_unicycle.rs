@@ -645,8 +645,8 @@ impl<T> ::mpc_runtime::mpc::Model for ObstacleUnicycle<T> {
         penalties: &[Some(0usize)],
         arrays: &[("obstacles", 4usize, &["ox", "oy", "radius"])],
         mode: ::mpc_runtime::mpc::Mode::Sqp {
-            max_iter: 60usize,
-            tol: 0.0000000001f64,
+            max_iter: 200usize,
+            tol: 0.000000001f64,
         },
     };
     fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
@@ -5521,7 +5521,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
         let grad: [T; 6usize] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
         Ok(grad)
     }
-    ///Solves one step: runs up to 60 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+    ///Solves one step: runs up to 200 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
     #[allow(clippy::all, unused_variables, unused_mut)]
     pub fn solve(
         &mut self,
@@ -5556,12 +5556,12 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
             if true && iterations > 0 {
                 let z0 = self.nominal_point();
                 kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                if kkt <= <T as ::mpc_runtime::Scalar>::constant(0.0000000001) {
+                if kkt <= <T as ::mpc_runtime::Scalar>::constant(0.000000001) {
                     converged = true;
                     break;
                 }
             }
-            if iterations == 60usize {
+            if iterations == 200usize {
                 break;
             }
             let solution = self
@@ -5706,7 +5706,7 @@ for ObstacleUnicycle<T> {
         if a.arrays.len() != 1usize {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
-        if a.arrays[0usize].len() % 3usize != 0 {
+        if !a.arrays[0usize].len().is_multiple_of(3usize) {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
         params.obstacles.clear();

@@ -1488,7 +1488,7 @@ for SoftCircle<T> {
         let params = SoftCircleParams::from_scalars(
             ::core::array::from_fn(|i| a.params[i]),
         );
-        if a.arrays.len() != 0usize {
+        if !a.arrays.is_empty() {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
         let step = self.solve(&state, &reference, &params)?;

@@ -3730,7 +3730,7 @@ for Unicycle<T> {
         let params = UnicycleParams::from_scalars(
             ::core::array::from_fn(|i| a.params[i]),
         );
-        if a.arrays.len() != 0usize {
+        if !a.arrays.is_empty() {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
         let step = self.solve(&state, &reference, &params)?;
@@ -5681,7 +5681,7 @@ for UnicycleLooped<T> {
         let params = UnicycleLoopedParams::from_scalars(
             ::core::array::from_fn(|i| a.params[i]),
         );
-        if a.arrays.len() != 0usize {
+        if !a.arrays.is_empty() {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
         let step = self.solve(&state, &reference, &params)?;

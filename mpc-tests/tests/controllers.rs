@@ -30,7 +30,7 @@ pub(crate) struct Case {
 }
 
 impl Case {
-    fn data(&self) -> StepData {
+    pub(crate) fn data(&self) -> StepData {
         StepData {
             state: self.state.clone(),
             track: self.track.clone(),

@@ -6,6 +6,7 @@ mod controllers;
 mod emit;
 mod generated;
 mod model;
+mod nonlinear;
 mod parse;
 mod qp;
 mod symbolic;

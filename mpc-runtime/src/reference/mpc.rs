@@ -720,3 +720,92 @@ pub fn sqp<M: Model>(
         kkt_residual: kkt,
     }
 }
+
+/// The witness's QP at `moves` seen in the condensed decision vector `z = [moves, slacks]`:
+/// its states eliminated by forward substitution through its own dynamics rows, so that
+/// `H = E'PE` and `g = E'(P w0 + q)` for the uncondensed point `w = E z + w0`. Rows: the
+/// soft rows in slack order, then the increment rows between moves ordered by move, then
+/// bound (the first increment, against the previous input, is a box in the condensed form).
+#[derive(Clone, Debug, PartialEq)]
+pub struct CondensedView {
+    /// The Hessian in `z`.
+    pub h: Vec<Vec<f64>>,
+    /// The gradient in `z` at `z = 0`.
+    pub g: Vec<f64>,
+    /// The rows' coefficients in `z`.
+    pub a: Vec<Vec<f64>>,
+}
+
+/// See [`CondensedView`].
+pub fn condensed<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> CondensedView {
+    let (qp, l) = build::<M>(data, moves);
+    let nw = qp.n();
+    let nz = l.nu * l.nc + l.nslack;
+    // w(z): inputs by blocking, slacks as given, states by the dynamics rows.
+    let expand = |z: &[f64]| -> Vec<f64> {
+        let mut w = vec![0.0; nw];
+        for k in 0..l.np {
+            let j = k.min(l.nc - 1);
+            for i in 0..l.nu {
+                w[l.ui(k, i)] = z[j * l.nu + i];
+            }
+        }
+        for s in 0..l.nslack {
+            w[l.si(s)] = z[l.nu * l.nc + s];
+        }
+        for k in 0..l.np {
+            for i in 0..l.ns {
+                let r = k * l.ns + i;
+                let v = l.xi(k + 1, i);
+                let others: f64 = (0..nw).filter(|c| *c != v).map(|c| qp.a[r][c] * w[c]).sum();
+                w[v] = qp.lba[r] - others;
+            }
+        }
+        w
+    };
+    let w0 = expand(&vec![0.0; nz]);
+    let columns: Vec<Vec<f64>> = (0..nz)
+        .map(|c| {
+            let mut e = vec![0.0; nz];
+            e[c] = 1.0;
+            expand(&e).iter().zip(&w0).map(|(a, b)| a - b).collect()
+        })
+        .collect();
+    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+    let pe: Vec<Vec<f64>> = columns
+        .iter()
+        .map(|col| (0..nw).map(|r| dot(&qp.h[r], col)).collect())
+        .collect();
+    let h = (0..nz)
+        .map(|a| (0..nz).map(|b| dot(&columns[a], &pe[b])).collect())
+        .collect();
+    let pw0: Vec<f64> = (0..nw).map(|r| dot(&qp.h[r], &w0) + qp.g[r]).collect();
+    let g = columns.iter().map(|col| dot(col, &pw0)).collect();
+    // Rows in the condensed order.
+    let row_in_z =
+        |r: usize| -> Vec<f64> { columns.iter().map(|col| dot(&qp.a[r], col)).collect() };
+    let mut a: Vec<Vec<f64>> = (0..l.nslack)
+        .map(|s| {
+            let v = l.si(s);
+            let r =
+                qp.a.iter()
+                    .position(|row| row[v] != 0.0)
+                    .expect("a slack has a row");
+            row_in_z(r)
+        })
+        .collect();
+    let mut rate: Vec<(usize, usize)> = Vec::new();
+    let first_bound_row = l.ns * l.np + l.nu * (l.np - l.nc);
+    for (r, row) in qp.a.iter().enumerate().skip(first_bound_row) {
+        let slack = (0..l.nslack).any(|s| row[l.si(s)] != 0.0);
+        let moves_touched: Vec<usize> = (0..l.nc)
+            .filter(|j| (0..l.nu).any(|i| row[l.ui(*j, i)] != 0.0))
+            .collect();
+        if !slack && moves_touched.len() == 2 {
+            rate.push((moves_touched[1], r));
+        }
+    }
+    rate.sort_by_key(|(j, _)| *j);
+    a.extend(rate.iter().map(|(_, r)| row_in_z(*r)));
+    CondensedView { h, g, a }
+}

@@ -1212,6 +1212,11 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
         })
         .collect();
     let narrays = array_list.len();
+    let arrays_len_check = if narrays == 0 {
+        quote!(if !a.arrays.is_empty() { return Err(#rt::mpc::SolveError::Dimensions); })
+    } else {
+        quote!(if a.arrays.len() != #narrays { return Err(#rt::mpc::SolveError::Dimensions); })
+    };
     let params_mut = if narrays > 0 {
         quote!(mut)
     } else {
@@ -1223,7 +1228,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
         .map(|(k, (name, nf))| {
             let entry = format_ident!("{}{}Entry", model.name, crate::emit::records::camel(name));
             quote! {
-                if a.arrays[#k].len() % #nf != 0 {
+                if !a.arrays[#k].len().is_multiple_of(#nf) {
                     return Err(#rt::mpc::SolveError::Dimensions);
                 }
                 params.#name.clear();
@@ -1264,9 +1269,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 };
                 let state = #state::from_array(::core::array::from_fn(|i| a.state[i]));
                 let #params_mut params = #params::from_scalars(::core::array::from_fn(|i| a.params[i]));
-                if a.arrays.len() != #narrays {
-                    return Err(#rt::mpc::SolveError::Dimensions);
-                }
+                #arrays_len_check
                 #fill_arrays
                 let step = self.solve(&state, &reference, &params)?;
                 for (j, m) in step.moves.iter().enumerate() {

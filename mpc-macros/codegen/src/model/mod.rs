@@ -730,9 +730,11 @@ impl Model {
                 }
             }
         };
-        match &over {
-            Some((_, entry, fields)) => self.check_in(&p.expr, Some((entry, fields)), errors),
-            None => self.check_in(&p.expr, None, errors),
+        match (&over, &p.over) {
+            (Some((_, entry, fields)), _) => self.check_in(&p.expr, Some((entry, fields)), errors),
+            (None, None) => self.check_in(&p.expr, None, errors),
+            // The array is unknown (reported): its entry's fields cannot be checked.
+            (None, Some(_)) => {}
         }
         if let Some(input) = self.input_in(&p.expr) {
             errors.push(input.span(), format!("a penalty is a function of the states: `{input}` is an input (weight inputs with `input weight`)"));

@@ -22,7 +22,7 @@
 //! runtime     = Ident [ "[" int "]" "{" names "}" ]       (a value, or an array of records)
 //! option      = Ident "=" number
 //! term        = Ident [ "[" names "]" ] "weight" weights ";"   (track, terminal, input, ...)
-//!             | "penalty" [ "for" Ident "in" Ident ":" ] expr ";"
+//!             | "penalty" [ "for" Ident "in" Ident ] ":" expr ";"
 //!                           (a stage penalty on x_1..x_Np, summed over an array's entries)
 //! weights     = "diag" "(" number { "," number } ")" | number
 //! constraint  = operands { "<=" operands } [ "soft" "(" number ")" ] ";"
@@ -440,6 +440,9 @@ fn parse_penalty(input: ParseStream) -> syn::Result<Penalty> {
         })?;
         Some((entry, array))
     } else {
+        if input.peek(Token![:]) {
+            input.parse::<Token![:]>()?;
+        }
         None
     };
     let expr = Expr::parse(input)?;

@@ -1,0 +1,362 @@
+//! The nonlinear instances (`sqp` with penalties and a soft nonlinear constraint, `rti`)
+//! against the witness's own SQP: optimality of the generated answer in the witness's KKT
+//! residual, the witness warm-started there staying put, cold-started objectives agreeing;
+//! and for `rti`, each call's QP and answer against the witness's at the same point.
+
+use std::cell::RefCell;
+
+use mpc_generated::bicycle::*;
+use mpc_generated::obstacle_unicycle::*;
+use mpc_generated::soft_circle::*;
+use mpc_runtime::mpc::{Controller, Model, Status};
+use mpc_runtime::reference::mpc::{kkt_residual, objective, shifted, sqp};
+use proptest::prelude::*;
+use proptest::test_runner::TestRunner;
+
+use crate::config;
+use crate::controllers::{Case, agree, in_box, relative_gap, solve_outcome};
+
+// --- Hand-written models -------------------------------------------------------------
+
+/// DESIGN.md's smoothed clearance penalty, written out: `s / (pos(|p - c|_e - r)^2 + zeta)`.
+fn obstacle_penalty(x: f64, y: f64, o: &[f64; 3]) -> f64 {
+    let (s, zeta, eps) = (0.5, 0.01, 0.01);
+    let d = ((x - o[0]).powi(2) + (y - o[1]).powi(2) + eps * eps).sqrt();
+    let t = d - o[2];
+    let pos = (t + (t * t + eps * eps).sqrt()) / 2.0;
+    s / (pos * pos + zeta)
+}
+
+fn bicycle_rhs(x: &[f64; 4], u: &[f64; 2]) -> [f64; 4] {
+    [
+        x[3] * x[2].cos(),
+        x[3] * x[2].sin(),
+        x[3] * u[1].tan() / 0.5,
+        u[0],
+    ]
+}
+
+fn bicycle(x: &[f64; 4], u: &[f64; 2]) -> [f64; 4] {
+    let h = 0.05;
+    let mut x = *x;
+    let add = |a: &[f64; 4], k: &[f64; 4], c: f64| -> [f64; 4] {
+        std::array::from_fn(|i| a[i] + c * k[i])
+    };
+    for _ in 0..2 {
+        let k1 = bicycle_rhs(&x, u);
+        let k2 = bicycle_rhs(&add(&x, &k1, h / 2.0), u);
+        let k3 = bicycle_rhs(&add(&x, &k2, h / 2.0), u);
+        let k4 = bicycle_rhs(&add(&x, &k3, h), u);
+        x = std::array::from_fn(|i| x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
+    }
+    x
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-12 * b.abs().max(1.0)
+}
+
+proptest! {
+    #![proptest_config(config::cases(300))]
+
+    /// The parsed penalty, output and dynamics equal their hand-written forms.
+    #[test]
+    fn parsed_models_match_the_hand_written_ones(
+        x in prop::array::uniform4(-2.0..2.0f64),
+        u in prop::array::uniform2(-0.5..0.5f64),
+        o in prop::array::uniform3(-2.0..2.0f64),
+    ) {
+        let o = [o[0], o[1], o[2].abs() * 0.5];
+        let (v, ..) = ObstacleUnicycle::penalty0(&[x[0], x[1], x[2]], &[], &o);
+        prop_assert!(close(v, obstacle_penalty(x[0], x[1], &o)), "{v} vs {}", obstacle_penalty(x[0], x[1], &o));
+        let p = [o[0], o[1], 0.3];
+        let d2 = SoftCircle::outputs(&[x[0], x[1]], &p)[0];
+        prop_assert!(close(d2, (x[0] - o[0]).powi(2) + (x[1] - o[1]).powi(2)));
+        let next = SoftCircle::step(&[x[0], x[1]], &u, &p);
+        prop_assert!(close(next[0], x[0] + 0.1 * u[0]) && close(next[1], x[1] + 0.1 * u[1]));
+        let next = Bicycle::step(&x, &u, &[]);
+        let want = bicycle(&x, &u);
+        for i in 0..4 {
+            prop_assert!(close(next[i], want[i]), "{i}: {} vs {}", next[i], want[i]);
+        }
+    }
+}
+
+/// The penalty's gradient is finite everywhere: on the obstacle's centre, inside its circle
+/// (pointing outward there), on its edge and far away.
+#[test]
+fn penalty_gradients_are_finite_everywhere() {
+    let o = [1.0, 2.0, 0.4];
+    let at = |x: f64, y: f64| ObstacleUnicycle::penalty0(&[x, y, 0.3], &[], &o);
+    let (v, g, h) = at(1.0, 2.0);
+    assert!(v.is_finite() && g.iter().chain(&h).all(|x| x.is_finite()));
+    assert_eq!(g, [0.0, 0.0], "the centre is a maximum of the penalty");
+    for (dx, dy) in [
+        (1e-9, 0.0),
+        (0.1, 0.05),
+        (-0.2, 0.3),
+        (0.4, 0.0),
+        (0.0, -0.41),
+        (3.0, 4.0),
+    ] {
+        let (v, g, h) = at(1.0 + dx, 2.0 + dy);
+        assert!(
+            v.is_finite() && g.iter().chain(&h).all(|x| x.is_finite()),
+            "at ({dx}, {dy})"
+        );
+        // Descending the penalty moves away from the centre.
+        assert!(
+            g[0] * dx + g[1] * dy < 0.0,
+            "at ({dx}, {dy}): gradient {g:?}"
+        );
+    }
+}
+
+/// What the comparison of a generated SQP with the witness's found.
+#[derive(Default, Debug)]
+struct SqpTally {
+    cases: usize,
+    active: usize,
+    converged: usize,
+    iterations: usize,
+    max_iterations: usize,
+    worst_kkt: f64,
+    worst_warm: f64,
+    other_minimum: usize,
+    flat: usize,
+    capped: usize,
+    worst_capped_kkt: f64,
+}
+
+/// `cases` random steps: the generated `sqp` answer, checked by the witness. `active`
+/// says whether the penalty or the soft constraint matters at the answer.
+fn sqp_agree<M: Model + Controller<f64>>(
+    cases: u32,
+    strategy: impl Strategy<Value = Case>,
+    controller: &mut M,
+    active: &dyn Fn(&Case, &[f64]) -> bool,
+) -> SqpTally {
+    let tally = RefCell::new(SqpTally::default());
+    let controller = RefCell::new(controller);
+    let mut runner = TestRunner::new(config::cases(cases));
+    let d = M::DESCRIPTION;
+    let (nu, nc) = (d.inputs.len(), d.control);
+    let result = runner.run(&strategy, |case| {
+        let data = case.data();
+        let (z, outcome) = solve_outcome(*controller.borrow_mut(), &case)
+            .map_err(|e| TestCaseError::fail(format!("{e}")))?;
+        let moves: Vec<Vec<f64>> = (0..nc).map(|j| z[j * nu..(j + 1) * nu].to_vec()).collect();
+        if outcome.status != Status::Converged {
+            // Stopped at the iteration cap: counted, and checked below only for being a
+            // usable answer (its objective is the witness's).
+            let mine = objective::<M>(&data, &moves);
+            prop_assert!((mine - outcome.objective).abs() <= 1e-10 * mine.abs().max(1.0));
+            let mut t = tally.borrow_mut();
+            t.cases += 1;
+            t.capped += 1;
+            t.worst_capped_kkt = t.worst_capped_kkt.max(kkt_residual::<M>(&data, &moves));
+            return Ok(());
+        }
+        // Optimal in the witness's own terms.
+        let kkt = kkt_residual::<M>(&data, &moves);
+        prop_assert!(
+            kkt <= 1e-8,
+            "witness KKT residual {kkt:e} (generated says {:e}, {:?})",
+            outcome.kkt_residual,
+            outcome.status
+        );
+        // The objective is the witness's.
+        let mine = objective::<M>(&data, &moves);
+        prop_assert!((mine - outcome.objective).abs() <= 1e-10 * mine.abs().max(1.0));
+        // The witness started at the answer stays there.
+        let warm = sqp::<M>(&data, &moves, 30, 1e-11);
+        let flat: Vec<f64> = warm.moves.iter().flatten().copied().collect();
+        let moved = relative_gap(&flat, &z[..nu * nc]);
+        // Started where the generated one started, it finds the same objective (or another
+        // local minimum, counted).
+        let cold = sqp::<M>(&data, &shifted(&data), 100, 1e-11);
+        let mut t = tally.borrow_mut();
+        t.cases += 1;
+        t.active += usize::from(active(&case, &z));
+        t.converged += usize::from(outcome.status == Status::Converged);
+        t.iterations += outcome.iterations;
+        t.max_iterations = t.max_iterations.max(outcome.iterations);
+        t.worst_kkt = t.worst_kkt.max(kkt);
+        if moved > 1e-6 {
+            // A flat valley: the witness moves along it without changing the objective.
+            prop_assert!(
+                (warm.objective - mine).abs() <= 1e-8 * mine.abs().max(1.0),
+                "warm start moved by {moved:e} and changed the objective"
+            );
+            t.flat += 1;
+        } else {
+            t.worst_warm = t.worst_warm.max(moved);
+        }
+        if (cold.objective - mine).abs() > 1e-8 * mine.abs().max(1.0) {
+            t.other_minimum += 1;
+        }
+        Ok(())
+    });
+    if let Err(e) = result {
+        panic!("{}: {e}", d.name);
+    }
+    let t = tally.into_inner();
+    eprintln!(
+        "{}: {} cases, active in {}, converged {} (at the cap {}, worst witness KKT there {:.1e}), SQP iterations mean {:.1} max {}, worst witness KKT {:.1e}, warm-start drift {:.1e}, flat valleys {}, other local minima {}",
+        d.name,
+        t.cases,
+        t.active,
+        t.converged,
+        t.capped,
+        t.worst_capped_kkt,
+        t.iterations as f64 / t.converged.max(1) as f64,
+        t.max_iterations,
+        t.worst_kkt,
+        t.worst_warm,
+        t.flat,
+        t.other_minimum
+    );
+    t
+}
+
+/// A unicycle near the origin, a path along the x axis, one to four obstacles near it.
+fn obstacle_cases() -> impl Strategy<Value = Case> {
+    (
+        in_box(vec![-0.2, -0.2, -0.3], vec![0.2, 0.2, 0.3]),
+        0.3..0.9f64,
+        prop::collection::vec(in_box(vec![0.2, -1.0, 0.05], vec![1.2, 1.0, 0.25]), 1..=4),
+        prop::collection::vec(in_box(vec![0.0, -1.5], vec![1.0, 1.5]), 3),
+    )
+        .prop_map(|(state, speed, obstacles, previous_moves)| Case {
+            state,
+            track: (1..=15)
+                .map(|k| vec![speed * 0.1 * k as f64, 0.0])
+                .collect(),
+            input_reference: vec![0.0, 0.0],
+            previous_input: previous_moves[0].clone(),
+            params: vec![],
+            previous_moves,
+            arrays: vec![obstacles],
+        })
+}
+
+#[test]
+fn obstacle_unicycle_is_optimal_for_the_witness() {
+    let mut c = Box::new(ObstacleUnicycle::new());
+    // Active: the penalty is at least 1% of the objective at the answer.
+    let active = |case: &Case, z: &[f64]| {
+        let moves: Vec<Vec<f64>> = (0..3).map(|j| z[2 * j..2 * j + 2].to_vec()).collect();
+        let total = objective::<ObstacleUnicycle>(&case.data(), &moves);
+        let mut x = [case.state[0], case.state[1], case.state[2]];
+        let mut penalty = 0.0;
+        for k in 0..15 {
+            let m = &moves[k.min(2)];
+            x = ObstacleUnicycle::step(&x, &[m[0], m[1]], &[]);
+            for o in &case.arrays[0] {
+                penalty += ObstacleUnicycle::penalty0(&x, &[], &[o[0], o[1], o[2]]).0;
+            }
+        }
+        penalty >= 0.01 * total
+    };
+    let t = sqp_agree(200, obstacle_cases(), &mut *c, &active);
+    assert!(
+        t.active * 4 >= t.cases,
+        "the penalty matters in too few cases"
+    );
+    assert!(
+        t.other_minimum * 10 <= t.cases,
+        "too many cases end in another local minimum"
+    );
+}
+
+#[test]
+fn soft_circle_is_optimal_for_the_witness() {
+    let mut c = Box::new(SoftCircle::new());
+    let strategy = (
+        in_box(vec![-0.2, -0.2], vec![0.2, 0.2]),
+        (0.4..1.2f64, -0.3..0.3f64, 0.1..0.4f64),
+        prop::collection::vec(in_box(vec![-1.0, -1.0], vec![1.0, 1.0]), 3),
+    )
+        .prop_map(|(state, (cx, cy, r), previous_moves)| Case {
+            state,
+            track: (1..=12).map(|k| vec![0.15 * k as f64, 0.0]).collect(),
+            input_reference: vec![0.0, 0.0],
+            previous_input: vec![0.0, 0.0],
+            params: vec![cx, cy, r * r],
+            previous_moves,
+            arrays: vec![],
+        });
+    // Active: a slack in use, or the constraint at its limit.
+    let active = |case: &Case, z: &[f64]| {
+        let slacks = &z[6..];
+        let moves: Vec<[f64; 2]> = (0..3).map(|j| [z[2 * j], z[2 * j + 1]]).collect();
+        let mut x = [case.state[0], case.state[1]];
+        let mut at_limit = false;
+        for k in 0..12 {
+            x = SoftCircle::step(&x, &moves[k.min(2)], &case.params[..].try_into().unwrap());
+            let d2 = (x[0] - case.params[0]).powi(2) + (x[1] - case.params[1]).powi(2);
+            at_limit |= (d2 - case.params[2]).abs() <= 1e-7;
+        }
+        at_limit || slacks.iter().any(|s| *s > 1e-9)
+    };
+    let t = sqp_agree(200, strategy, &mut *c, &active);
+    assert!(
+        t.active * 4 >= t.cases,
+        "the soft constraint matters in too few cases"
+    );
+    assert!(
+        t.other_minimum * 10 <= t.cases,
+        "too many cases end in another local minimum"
+    );
+}
+
+/// A bicycle near the origin heading along x, a reference along a gentle curve.
+fn bicycle_cases() -> impl Strategy<Value = Case> {
+    (
+        in_box(vec![-0.2, -0.2, -0.2, 0.0], vec![0.2, 0.2, 0.2, 1.0]),
+        (0.2..1.2f64, -0.3..0.3f64),
+        prop::collection::vec(in_box(vec![-2.0, -0.5], vec![2.0, 0.5]), 3),
+    )
+        .prop_map(|(state, (speed, curve), previous_moves)| Case {
+            state,
+            track: (1..=15)
+                .map(|k| {
+                    let s = speed * 0.1 * k as f64;
+                    let psi = curve * s;
+                    vec![s, 0.5 * curve * s * s, psi, speed]
+                })
+                .collect(),
+            input_reference: vec![0.0, 0.0],
+            previous_input: previous_moves[0].clone(),
+            params: vec![],
+            previous_moves,
+            arrays: vec![],
+        })
+}
+
+/// `rti`: each call's answer is the witness's QP solution at the same linearisation point.
+#[test]
+fn bicycle_rti_agrees_with_the_witness() {
+    let t = agree(200, bicycle_cases(), &mut *Box::new(Bicycle::new()));
+    assert!(t.input_active * 4 >= t.cases && t.rate_active > 0);
+}
+
+proptest! {
+    #![proptest_config(config::cases(100))]
+
+    /// `rti`: each call's QP is the witness's at the same linearisation point, to 1e-9: the
+    /// witness's uncondensed QP, its states eliminated by its own dynamics rows, has the
+    /// same Hessian, gradient and rows in the moves.
+    #[test]
+    fn bicycle_rti_qp_equals_the_witness_qp(case in bicycle_cases()) {
+        let mut c = Bicycle::new();
+        solve_outcome(&mut c, &case).unwrap();
+        let view = mpc_runtime::reference::mpc::condensed::<Bicycle>(&case.data(), &shifted(&case.data()));
+        let qp = c.qp();
+        let flat = |m: &Vec<Vec<f64>>| m.iter().flatten().copied().collect::<Vec<f64>>();
+        prop_assert!(relative_gap(qp.h.as_flattened(), &flat(&view.h)) <= 1e-9, "H\n{:?}\n{:?}", qp.h, view.h);
+        prop_assert!(relative_gap(&qp.g, &view.g) <= 1e-9, "g {:?} vs {:?}", qp.g, view.g);
+        let rows: Vec<f64> = qp.a.as_flattened().to_vec();
+        prop_assert!(relative_gap(&rows, &flat(&view.a)) <= 1e-9);
+    }
+}
