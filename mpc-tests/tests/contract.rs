@@ -6,9 +6,12 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
 use mpc_generated::asr_tracker::*;
+use mpc_generated::bicycle::*;
 use mpc_generated::double_integrator::*;
 use mpc_generated::mass_spring::*;
+use mpc_generated::obstacle_unicycle::*;
 use mpc_generated::rate_limited::*;
+use mpc_generated::soft_circle::*;
 use mpc_generated::unicycle::*;
 use mpc_runtime::mpc::{Argument, SolveError};
 use proptest::prelude::*;
@@ -66,6 +69,17 @@ fn solves_allocate_nothing() {
     let rl_params = RateLimitedParams::from_scalars([0.2]);
     let asr_params = AsrTrackerParams::from_scalars([0.8]);
     let asr_unrolled_params = AsrTrackerUnrolledParams::from_scalars([0.8]);
+    let mut obstacle = Box::new(ObstacleUnicycle::new());
+    let mut circle = Box::new(SoftCircle::new());
+    let mut bike = Box::new(Bicycle::new());
+    let mut obstacles = ObstacleUnicycleParams::default();
+    for o in [[0.6, 0.05, 0.2], [1.0, -0.3, 0.1]] {
+        obstacles
+            .obstacles
+            .push(ObstacleUnicycleObstaclesEntry::from_array(o))
+            .unwrap();
+    }
+    let circle_params = SoftCircleParams::from_scalars([0.8, 0.0, 0.09]);
     let mut solved = 0;
     let n = counted(|| {
         for k in 0..50 {
@@ -136,8 +150,60 @@ fn solves_allocate_nothing() {
             );
         }
     });
-    assert_eq!(solved, 300, "every solve succeeds");
-    assert_eq!(n, 0, "allocations during 300 solves");
+    let nonlinear = counted(|| {
+        for k in 0..20 {
+            let s = 0.01 * k as f64;
+            fn track<const P: usize>(v: f64) -> [[f64; 2]; P] {
+                std::array::from_fn(|j| [v * 0.1 * (j + 1) as f64, 0.0])
+            }
+            let r = ObstacleUnicycleReference {
+                track: track(0.6),
+                ..Default::default()
+            };
+            solved += usize::from(
+                obstacle
+                    .solve(
+                        &ObstacleUnicycleState {
+                            x: s,
+                            y: 0.0,
+                            theta: 0.0,
+                        },
+                        &r,
+                        &obstacles,
+                    )
+                    .is_ok(),
+            );
+            let r = SoftCircleReference {
+                track: track(1.5),
+                ..Default::default()
+            };
+            solved += usize::from(
+                circle
+                    .solve(&SoftCircleState { x: s, y: 0.01 }, &r, &circle_params)
+                    .is_ok(),
+            );
+            let r = BicycleReference::constant([1.0, 0.2, 0.0, 0.5]);
+            solved += usize::from(
+                bike.solve(
+                    &BicycleState {
+                        x: s,
+                        y: 0.0,
+                        psi: 0.0,
+                        v: 0.3,
+                    },
+                    &r,
+                    &Default::default(),
+                )
+                .is_ok(),
+            );
+        }
+    });
+    assert_eq!(solved, 360, "every solve succeeds");
+    assert_eq!(
+        n, 0,
+        "allocations during 300 solves of the linear and linearised modes"
+    );
+    assert_eq!(nonlinear, 0, "allocations during 60 sqp and rti solves");
     // The counter counts: a heap allocation is seen.
     assert!(counted(|| drop(std::hint::black_box(vec![1u8; 16]))) >= 1);
 }

@@ -360,3 +360,39 @@ proptest! {
         prop_assert!(relative_gap(&rows, &flat(&view.a)) <= 1e-9);
     }
 }
+
+proptest! {
+    #![proptest_config(config::cases(100))]
+
+    /// The emitted objective is the witness's, and its emitted gradient matches central
+    /// differences of it (the peer solvers of the benchmarks use both).
+    #[test]
+    fn emitted_objective_and_gradient(case in obstacle_cases()) {
+        let data = case.data();
+        let moves: [[f64; 2]; 3] = std::array::from_fn(|j| [case.previous_moves[j][0].clamp(0.0, 1.0), case.previous_moves[j][1]]);
+        let state = ObstacleUnicycleState::from_array([case.state[0], case.state[1], case.state[2]]);
+        let reference = ObstacleUnicycleReference {
+            track: std::array::from_fn(|k| [case.track[k][0], case.track[k][1]]),
+            input: Default::default(),
+            previous_input: ObstacleUnicycleInput::from_array([case.previous_input[0], case.previous_input[1]]),
+        };
+        let mut params = ObstacleUnicycleParams::default();
+        for o in &case.arrays[0] {
+            params.obstacles.push(ObstacleUnicycleObstaclesEntry::from_array([o[0], o[1], o[2]])).unwrap();
+        }
+        let value = ObstacleUnicycle::objective(&state, &moves, &reference, &params);
+        let witness = objective::<ObstacleUnicycle>(&data, &moves.iter().map(|m| m.to_vec()).collect::<Vec<_>>());
+        prop_assert!((value - witness).abs() <= 1e-12 * witness.abs().max(1.0));
+        let mut c = ObstacleUnicycle::new();
+        let grad = c.objective_gradient(&state, &moves, &reference, &params).unwrap();
+        for i in 0..6 {
+            let h = 1e-6;
+            let (mut up, mut down) = (moves, moves);
+            up[i / 2][i % 2] += h;
+            down[i / 2][i % 2] -= h;
+            let fd = (ObstacleUnicycle::objective(&state, &up, &reference, &params)
+                - ObstacleUnicycle::objective(&state, &down, &reference, &params)) / (2.0 * h);
+            prop_assert!((grad[i] - fd).abs() <= 1e-5 * fd.abs().max(1.0), "d/du{i}: {} vs {fd}", grad[i]);
+        }
+    }
+}
