@@ -302,7 +302,7 @@ proptest! {
     #![proptest_config(config::cases(2000))]
 
     /// Whatever the arguments, `solve` returns an error or a finite input within the hard
-    /// bounds, and never panics.
+    /// bounds, and never panics (the `sqp` instances included, with obstacles anywhere).
     #[test]
     fn wild_arguments_never_panic(
         x in prop::collection::vec(wild(), 3),
@@ -311,11 +311,28 @@ proptest! {
         p in prop::collection::vec(wild(), 2),
     ) {
         thread_local! {
-            static CONTROLLERS: std::cell::RefCell<(Unicycle, MassSpring, RateLimited)> =
-                std::cell::RefCell::new((Unicycle::new(), MassSpring::new(), RateLimited::new()));
+            static CONTROLLERS: std::cell::RefCell<(Unicycle, MassSpring, RateLimited, ObstacleUnicycle, SoftCircle)> =
+                std::cell::RefCell::new((Unicycle::new(), MassSpring::new(), RateLimited::new(), ObstacleUnicycle::new(), SoftCircle::new()));
         }
         CONTROLLERS.with(|c| -> Result<(), TestCaseError> {
-            let (uni, ms, rl) = &mut *c.borrow_mut();
+            let (uni, ms, rl, obstacle, circle) = &mut *c.borrow_mut();
+            // Obstacles anywhere, on top of the robot included, with wild radii.
+            let mut op = ObstacleUnicycleParams::default();
+            for k in 0..usize::from(u[2].abs() < 2.0) * 2 + usize::from(p[1].is_finite()) {
+                let entry = [x[k % 3], r[k % 3], p[k % 2]];
+                op.obstacles.push(ObstacleUnicycleObstaclesEntry::from_array(entry)).unwrap();
+            }
+            let or = ObstacleUnicycleReference::constant([r[0], r[1]]);
+            if let Ok(step) = obstacle.solve(&ObstacleUnicycleState { x: x[0], y: x[1], theta: x[2] }, &or, &op) {
+                let (v, w) = (step.input.v, step.input.w);
+                prop_assert!((0.0..=1.0).contains(&v) && (-1.5..=1.5).contains(&w), "{v} {w}");
+            }
+            let cp = SoftCircleParams::from_scalars([p[0], p[1], r[2]]);
+            if let Ok(step) = circle.solve(&SoftCircleState { x: x[0], y: x[1] }, &SoftCircleReference::constant([r[0], r[1]]), &cp) {
+                for q in [step.input.vx, step.input.vy] {
+                    prop_assert!((-1.0..=1.0).contains(&q), "{q}");
+                }
+            }
             let mut ur = UnicycleReference::constant([r[0], r[1], r[2]]);
             ur.previous_input = UnicycleInput { v: u[0], w: u[1] };
             if let Ok(step) = uni.solve(&UnicycleState { x: x[0], y: x[1], theta: x[2] }, &ur, &Default::default()) {
