@@ -15,7 +15,11 @@
 
 // The expansions are prettyplease's formatting, which the staleness test compares.
 #[rustfmt::skip]
+pub mod asr_replanner;
+#[rustfmt::skip]
 pub mod asr_tracker;
+#[rustfmt::skip]
+pub mod asr_tracker_rti;
 #[rustfmt::skip]
 pub mod bicycle;
 #[rustfmt::skip]

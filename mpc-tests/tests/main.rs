@@ -1,5 +1,6 @@
 //! The workspace's integration tests, one binary (links dominate CI time).
 
+mod asr;
 mod config;
 mod contract;
 mod controllers;

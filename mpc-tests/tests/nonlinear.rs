@@ -114,23 +114,23 @@ fn penalty_gradients_are_finite_everywhere() {
 
 /// What the comparison of a generated SQP with the witness's found.
 #[derive(Default, Debug)]
-struct SqpTally {
-    cases: usize,
-    active: usize,
-    converged: usize,
-    iterations: usize,
-    max_iterations: usize,
-    worst_kkt: f64,
-    worst_warm: f64,
-    other_minimum: usize,
-    flat: usize,
-    capped: usize,
-    worst_capped_kkt: f64,
+pub(crate) struct SqpTally {
+    pub(crate) cases: usize,
+    pub(crate) active: usize,
+    pub(crate) converged: usize,
+    pub(crate) iterations: usize,
+    pub(crate) max_iterations: usize,
+    pub(crate) worst_kkt: f64,
+    pub(crate) worst_warm: f64,
+    pub(crate) other_minimum: usize,
+    pub(crate) flat: usize,
+    pub(crate) capped: usize,
+    pub(crate) worst_capped_kkt: f64,
 }
 
 /// `cases` random steps: the generated `sqp` answer, checked by the witness. `active`
 /// says whether the penalty or the soft constraint matters at the answer.
-fn sqp_agree<M: Model + Controller<f64>>(
+pub(crate) fn sqp_agree<M: Model + Controller<f64>>(
     cases: u32,
     strategy: impl Strategy<Value = Case>,
     controller: &mut M,

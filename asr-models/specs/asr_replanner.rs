@@ -1,0 +1,33 @@
+// The ASR re-planner (the paper's upper layer, DESIGN.md's reading): the kinematic model at
+// the fixed surge u0 with the yaw rate as input in [-0.5, 0.5] rad/s, Euler T = 0.05 s,
+// Np = 15, Nc = 2, Q = diag(10, 10, 0.5), input weight 0.1, and the obstacle term
+// `S_obs * v / (clearance^2 + zeta)` for every obstacle, v = u0^2, with the smoothed
+// clearance to each obstacle's circumscribed circle (finite, pointing outward everywhere).
+mpc_macros::mpc! {
+    /// The ASR's re-planner: bends the path around the obstacles.
+    pub controller AsrReplanner {
+        states { x, y, theta }
+        inputs { r }
+        params { zeta = 0.01, eps = 0.01 }
+        runtime { u0, s_obs, obstacles[16] { ox, oy, radius } }
+        dynamics continuous {
+            x = u0 * cos(theta),
+            y = u0 * sin(theta),
+            theta = r,
+        }
+        discretize euler(dt = 0.05, substeps = 1);
+        horizon { prediction = 15, control = 2 }
+        cost {
+            track [x, y, theta] weight diag(10, 10, 0.5);
+            input weight 0.1;
+            penalty for o in obstacles:
+                s_obs * u0^2 / ((sqrt((x - o.ox)^2 + (y - o.oy)^2 + eps^2) - o.radius
+                    + sqrt((sqrt((x - o.ox)^2 + (y - o.oy)^2 + eps^2) - o.radius)^2 + eps^2))^2 / 4
+                    + zeta);
+        }
+        constraints {
+            -0.5 <= r <= 0.5;
+        }
+        solver sqp(max_iter = 50, tol = 1e-8);
+    }
+}

@@ -1,0 +1,8 @@
+//! The amphibious spherical robot (ASR) of the paper in `shared/seeds/`, with DESIGN.md's
+//! reading of its open points: the parameters ([`params`]), a plant written by hand and
+//! independent of the controllers' model ([`plant`]), and the two controllers declared with
+//! `mpc!` ([`controllers`]): the tracker in mode `rti` and the re-planner in mode `sqp`.
+
+pub mod controllers;
+pub mod params;
+pub mod plant;

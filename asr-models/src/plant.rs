@@ -1,0 +1,59 @@
+//! The robot as the simulations see it: the nonlinear five-state model with the thrust
+//! allocation, written here by hand (independent of the controllers' `mpc!` equations) and
+//! integrated by RK4 at 1 ms.
+
+use crate::params::{B, D11, D22, M_R, M_U, NR, XU};
+
+/// Surge force and yaw moment of the four thrusts (H layout: 1, 2 on the left, 3, 4 on the
+/// right, all along the body's x axis).
+pub fn allocate(f: &[f64; 4]) -> [f64; 2] {
+    [f[0] + f[1] + f[2] + f[3], B * (f[2] + f[3] - f[0] - f[1])]
+}
+
+/// `x' = f(x, f)` for the state `(x, y, theta, u, r)`: kinematics, and surge and yaw
+/// dynamics with linear and quadratic (dissipative) damping.
+pub fn derivative(state: &[f64; 5], thrust: &[f64; 4]) -> [f64; 5] {
+    let [_, _, theta, u, r] = *state;
+    let [fu, fr] = allocate(thrust);
+    [
+        u * theta.cos(),
+        u * theta.sin(),
+        r,
+        (fu - (D11 + XU * u.abs()) * u) / M_U,
+        (fr - (D22 + NR * r.abs()) * r) / M_R,
+    ]
+}
+
+/// The plant: its state and its integration step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Plant {
+    /// `(x, y, theta, u, r)`.
+    pub state: [f64; 5],
+    /// Integration step [s].
+    pub step: f64,
+}
+
+impl Plant {
+    /// A plant at `state`, integrated at 1 ms.
+    pub fn new(state: [f64; 5]) -> Self {
+        Self { state, step: 1e-3 }
+    }
+
+    /// Advances by `duration` under constant thrusts (RK4 steps of at most `self.step`).
+    pub fn advance(&mut self, thrust: &[f64; 4], duration: f64) {
+        let steps = (duration / self.step).ceil().max(1.0) as usize;
+        let h = duration / steps as f64;
+        for _ in 0..steps {
+            let x = self.state;
+            let add =
+                |k: &[f64; 5], c: f64| -> [f64; 5] { std::array::from_fn(|i| x[i] + c * k[i]) };
+            let k1 = derivative(&x, thrust);
+            let k2 = derivative(&add(&k1, h / 2.0), thrust);
+            let k3 = derivative(&add(&k2, h / 2.0), thrust);
+            let k4 = derivative(&add(&k3, h), thrust);
+            self.state = std::array::from_fn(|i| {
+                x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            });
+        }
+    }
+}

@@ -1,0 +1,121 @@
+//! The ASR's two controllers (`asr-models`): their equations against the hand-written
+//! plant, and their solves against the witness.
+
+use asr_models::controllers::{AsrReplanner, AsrTrackerRti};
+use asr_models::params::{F_MAX, R_MAX, S_OBS, T, U_MAX, U0};
+use asr_models::plant::{Plant, derivative};
+use proptest::prelude::*;
+
+use crate::config;
+use crate::controllers::{Case, agree, in_box};
+use crate::nonlinear::sqp_agree;
+
+proptest! {
+    #![proptest_config(config::cases(300))]
+
+    /// The tracker's declared dynamics are the plant's (1e-12); its discrete step (RK4, 5
+    /// sub-steps of 10 ms) stays within 1e-3 of the plant integrated at 1 ms (the fast yaw
+    /// pole, -58 1/s, makes its discretisation error the largest); the re-planner's
+    /// kinematics are the plant's at the fixed surge.
+    #[test]
+    fn controllers_model_the_plant(
+        x in in_box(vec![-5.0, -5.0, -3.2, -1.2, -2.5], vec![5.0, 5.0, 3.2, 1.2, 2.5]),
+        f in prop::array::uniform4(-F_MAX..F_MAX),
+    ) {
+        let x: [f64; 5] = [x[0], x[1], x[2], x[3], x[4]];
+        let p = [U_MAX, R_MAX];
+        let (declared, plant) = (AsrTrackerRti::dynamics(&x, &f, &p), derivative(&x, &f));
+        for i in 0..5 {
+            prop_assert!((declared[i] - plant[i]).abs() <= 1e-12 * plant[i].abs().max(1.0));
+        }
+        let step = AsrTrackerRti::step(&x, &f, &p);
+        let mut fine = Plant::new(x);
+        fine.advance(&f, T);
+        for i in 0..5 {
+            prop_assert!((step[i] - fine.state[i]).abs() <= 1e-3 * fine.state[i].abs().max(1.0), "{i}: {} vs {}", step[i], fine.state[i]);
+        }
+        let kin = AsrReplanner::dynamics(&[x[0], x[1], x[2]], &[x[4]], &[U0, S_OBS]);
+        let want = [U0 * x[2].cos(), U0 * x[2].sin(), x[4]];
+        for i in 0..3 {
+            prop_assert!((kin[i] - want[i]).abs() <= 1e-12);
+        }
+    }
+}
+
+/// Random tracker steps: the robot near the path's start, the local plan along a line,
+/// sometimes fast enough for the thrust limits or the soft speed limit to bind.
+fn tracker_cases() -> impl Strategy<Value = Case> {
+    (
+        in_box(
+            vec![-0.3, -0.3, -0.4, 0.0, -0.5],
+            vec![0.3, 0.3, 0.4, 0.6, 0.5],
+        ),
+        (0.1..1.3f64, -0.5..0.5f64),
+        (0.3..1.2f64, 0.5..2.0f64),
+        prop::collection::vec(in_box(vec![-F_MAX; 4], vec![F_MAX; 4]), 2),
+    )
+        .prop_map(
+            |(state, (speed, heading), (u_max, r_max), previous_moves)| Case {
+                state,
+                track: (1..=20)
+                    .map(|k| {
+                        let s = speed * T * k as f64;
+                        vec![s * heading.cos(), s * heading.sin(), heading]
+                    })
+                    .collect(),
+                input_reference: vec![0.0; 4],
+                previous_input: vec![0.0; 4],
+                params: vec![u_max, r_max],
+                previous_moves,
+                arrays: vec![],
+            },
+        )
+}
+
+#[test]
+fn tracker_agrees_with_the_witness() {
+    let t = agree(60, tracker_cases(), &mut *Box::new(AsrTrackerRti::new()));
+    assert!(
+        t.input_active * 5 >= t.cases,
+        "thrust limits bind in too few cases"
+    );
+    assert!(t.soft_active > 0, "the soft state limits never bind");
+}
+
+/// Random re-planner steps: the robot on a straight path at the fixed surge, one to three
+/// obstacles (circumscribed circles) just ahead, the obstacle weight of the S_obs sweep.
+fn replanner_cases() -> impl Strategy<Value = Case> {
+    (
+        in_box(vec![-0.05, -0.05, -0.3], vec![0.05, 0.05, 0.3]),
+        prop::sample::select(vec![10.0, 25.0, 50.0, 100.0, 200.0]),
+        prop::collection::vec(in_box(vec![0.1, -0.3, 0.05], vec![0.5, 0.3, 0.3]), 1..=3),
+        prop::collection::vec(in_box(vec![-0.5], vec![0.5]), 2),
+    )
+        .prop_map(|(state, s_obs, obstacles, previous_moves)| Case {
+            state,
+            track: (1..=15)
+                .map(|k| vec![U0 * T * k as f64, 0.0, 0.0])
+                .collect(),
+            input_reference: vec![0.0],
+            previous_input: vec![0.0],
+            params: vec![U0, s_obs],
+            previous_moves,
+            arrays: vec![obstacles],
+        })
+}
+
+#[test]
+fn replanner_is_optimal_for_the_witness() {
+    let mut c = Box::new(AsrReplanner::new());
+    // Active: the yaw rate moves off zero by more than 1% of its limit somewhere.
+    let active = |_: &Case, z: &[f64]| z.iter().any(|r| r.abs() > 0.005);
+    let t = sqp_agree(100, replanner_cases(), &mut *c, &active);
+    assert!(
+        t.active * 4 >= t.cases,
+        "the obstacles matter in too few cases"
+    );
+    assert!(
+        t.capped * 20 <= t.cases,
+        "too many solves stop at the iteration cap"
+    );
+}
