@@ -1,8 +1,13 @@
 //! The amphibious spherical robot (ASR) of the paper in `shared/seeds/`, with DESIGN.md's
 //! reading of its open points: the parameters ([`params`]), a plant written by hand and
 //! independent of the controllers' model ([`plant`]), and the two controllers declared with
-//! `mpc!` ([`controllers`]): the tracker in mode `rti` and the re-planner in mode `sqp`.
+//! `mpc!` ([`controllers`]): the tracker in mode `rti` and the re-planner in mode `sqp`;
+//! global paths ([`path`]), the scenarios ([`scenario`]) and the loop that runs both layers
+//! ([`two_layer`]).
 
 pub mod controllers;
 pub mod params;
+pub mod path;
 pub mod plant;
+pub mod scenario;
+pub mod two_layer;

@@ -119,3 +119,39 @@ fn replanner_is_optimal_for_the_witness() {
         "too many solves stop at the iteration cap"
     );
 }
+
+/// Scenarios A and B at the default S_obs: the body never touches an obstacle, the run
+/// reaches the end of the path, the RMS error to the global path stays within 0.40 m (A)
+/// and 0.50 m (B), and nothing clamps the tracker's thrusts.
+#[test]
+fn scenarios_a_and_b_reach_the_end_without_touching() {
+    use asr_models::scenario::Scenario;
+    use asr_models::two_layer::run;
+    for (scenario, rms_limit) in [(Scenario::a(), 0.40), (Scenario::b(), 0.50)] {
+        let result = run(&scenario).expect("the loop runs");
+        let clearance = result.clearance(&scenario);
+        let (rms, max) = result.path_error();
+        let converged = result
+            .records
+            .iter()
+            .filter(|r| r.replanner_converged)
+            .count();
+        eprintln!(
+            "scenario {}: {} periods, reached end {}, clearance {:?}, RMS error {rms:.3} m, max {max:.3} m, max thrust {:.3} N, re-planner converged in {converged}",
+            scenario.name,
+            result.records.len(),
+            result.reached_end,
+            clearance,
+            result.max_thrust()
+        );
+        assert!(result.reached_end, "{}: the end of the path", scenario.name);
+        assert!(
+            clearance.iter().all(|c| *c > 0.0),
+            "{}: clearance {clearance:?}",
+            scenario.name
+        );
+        assert!(rms <= rms_limit, "{}: RMS error {rms}", scenario.name);
+        assert_eq!(result.clamps, 0);
+        assert!(result.max_thrust() <= F_MAX + 1e-9);
+    }
+}

@@ -1,0 +1,268 @@
+//! The two-layer controller of the paper: each period `T` the re-planner bends the local
+//! reference around the obstacles, its moves are rolled out over the tracker's horizon and
+//! fitted by quintic least squares (the paper's "5 times multiform fitting"), and the
+//! tracker follows that plan with the four thrusters; the plant integrates the thrusts.
+
+use std::time::Instant;
+
+use mpc_runtime::mpc::{SolveError, Status};
+
+use crate::controllers::*;
+use crate::params::{F_MAX, R_MAX, ROBOT_RADIUS, T, U_MAX};
+use crate::path::unwrap_near;
+use crate::plant::Plant;
+use crate::scenario::Scenario;
+
+/// Degree of the hand-over fit.
+pub const FIT_DEGREE: usize = 5;
+
+/// The least-squares polynomial of degree [`FIT_DEGREE`] through `values` at times
+/// `k T` (`k = 0..`), evaluated back at the same times.
+pub fn quintic_fit(values: &[f64]) -> Vec<f64> {
+    let n = values.len();
+    let horizon = T * (n - 1) as f64;
+    // Normalised time in [0, 1] keeps the Vandermonde matrix well conditioned.
+    let tau = |k: usize| k as f64 * T / horizon;
+    let v = nalgebra::DMatrix::from_fn(n, FIT_DEGREE + 1, |k, j| tau(k).powi(j as i32));
+    let y = nalgebra::DVector::from_column_slice(values);
+    let coefficients = v
+        .clone()
+        .svd(true, true)
+        .solve(&y, 1e-14)
+        .expect("the SVD was computed with both factors");
+    (v * coefficients).iter().copied().collect()
+}
+
+/// One control period's record.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Record {
+    /// Time [s].
+    pub time: f64,
+    /// The plant's state `(x, y, theta, u, r)`.
+    pub state: [f64; 5],
+    /// The start point of the local reference on the global path.
+    pub start: [f64; 2],
+    /// The first point of the local plan handed to the tracker.
+    pub plan: [f64; 3],
+    /// The thrusts applied [N].
+    pub thrust: [f64; 4],
+    /// Distance to the global path [m].
+    pub path_error: f64,
+    /// Re-planner and tracker iterations (SQP; QP for the tracker).
+    pub iterations: [usize; 2],
+    /// Re-planner and tracker solve times [s].
+    pub solve_time: [f64; 2],
+    /// Whether the re-planner converged.
+    pub replanner_converged: bool,
+}
+
+/// A whole run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Run {
+    /// One record per period.
+    pub records: Vec<Record>,
+    /// Whether the robot reached the path's end.
+    pub reached_end: bool,
+    /// Thrusts changed by the loop after the tracker (none: the QP holds the limits).
+    pub clamps: usize,
+}
+
+impl Run {
+    /// The smallest distance between the robot's body and each obstacle [m] (negative: the
+    /// body overlaps it).
+    pub fn clearance(&self, scenario: &Scenario) -> Vec<f64> {
+        scenario
+            .obstacles
+            .iter()
+            .map(|o| {
+                self.records
+                    .iter()
+                    .map(|r| o.distance([r.state[0], r.state[1]]) - ROBOT_RADIUS)
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .collect()
+    }
+
+    /// RMS and largest distance to the global path [m].
+    pub fn path_error(&self) -> (f64, f64) {
+        let n = self.records.len().max(1) as f64;
+        let sq: f64 = self.records.iter().map(|r| r.path_error.powi(2)).sum();
+        let max = self
+            .records
+            .iter()
+            .map(|r| r.path_error)
+            .fold(0.0, f64::max);
+        ((sq / n).sqrt(), max)
+    }
+
+    /// The largest thrust magnitude [N].
+    pub fn max_thrust(&self) -> f64 {
+        self.records
+            .iter()
+            .flat_map(|r| r.thrust)
+            .fold(0.0, |m, f| m.max(f.abs()))
+    }
+}
+
+/// The two layers and what they carry from one period to the next.
+pub struct TwoLayer {
+    replanner: Box<AsrReplanner>,
+    tracker: Box<AsrTrackerRti>,
+    s_start: f64,
+    previous_r: f64,
+    previous_thrust: [f64; 4],
+}
+
+impl TwoLayer {
+    /// Both controllers fresh, the start point at the path's beginning.
+    pub fn new() -> Self {
+        Self {
+            replanner: Box::new(AsrReplanner::new()),
+            tracker: Box::new(AsrTrackerRti::new()),
+            s_start: 0.0,
+            previous_r: 0.0,
+            previous_thrust: [0.0; 4],
+        }
+    }
+
+    /// The start point's arc length (Fig. 4): the crossing of the path with the lines
+    /// through the robot parallel to the axes nearest the path's end, searched within
+    /// `window` ahead of the previous start and never moving back; without a crossing
+    /// there, the closest point of the path, held in the same window.
+    fn start_point(&mut self, scenario: &Scenario, p: [f64; 2]) -> f64 {
+        let (lo, hi) = (self.s_start, self.s_start + scenario.window);
+        let best = scenario
+            .path
+            .crossings(p)
+            .into_iter()
+            .filter(|s| (lo..=hi).contains(s))
+            .fold(f64::NEG_INFINITY, f64::max);
+        let s = if best.is_finite() {
+            best
+        } else {
+            scenario.path.closest(p).1.clamp(lo, hi)
+        };
+        self.s_start = s.max(self.s_start);
+        self.s_start
+    }
+
+    /// One period: re-plan, hand over, track. Returns the thrusts and the record's parts.
+    pub fn step(&mut self, scenario: &Scenario, state: &[f64; 5]) -> Result<Record, SolveError> {
+        let p = [state[0], state[1]];
+        let s0 = self.start_point(scenario, p);
+        // The re-planner's reference: the path from the start point at the surge speed.
+        let track = std::array::from_fn(|k| {
+            let s = s0 + scenario.speed * T * (k + 1) as f64;
+            let q = scenario.path.point(s);
+            [q[0], q[1], unwrap_near(scenario.path.heading(s), state[2])]
+        });
+        let reference = AsrReplannerReference {
+            track,
+            input: Default::default(),
+            previous_input: AsrReplannerInput { r: self.previous_r },
+        };
+        let mut params = AsrReplannerParams {
+            u0: scenario.speed,
+            s_obs: scenario.s_obs,
+            ..Default::default()
+        };
+        for o in &scenario.obstacles {
+            let entry = AsrReplannerObstaclesEntry {
+                ox: o.centre[0],
+                oy: o.centre[1],
+                radius: o.circumradius(),
+            };
+            params
+                .obstacles
+                .push(entry)
+                .map_err(|_| SolveError::Dimensions)?;
+        }
+        let pose = AsrReplannerState {
+            x: state[0],
+            y: state[1],
+            theta: state[2],
+        };
+        let clock = Instant::now();
+        let plan = self.replanner.solve(&pose, &reference, &params)?;
+        let replan_time = clock.elapsed().as_secs_f64();
+        self.previous_r = plan.input.r;
+        // Hand-over: the re-planned moves rolled out over the tracker's horizon, fitted.
+        let steps = AsrTrackerRti::HORIZON;
+        let mut rollout = vec![[state[0], state[1], state[2]]];
+        for k in 0..steps {
+            let m = plan.moves[k.min(AsrReplanner::MOVES - 1)].r;
+            let x = rollout[k];
+            rollout.push(AsrReplanner::step(
+                &x,
+                &[m],
+                &[scenario.speed, scenario.s_obs],
+            ));
+        }
+        let fitted: Vec<Vec<f64>> = (0..3)
+            .map(|i| quintic_fit(&rollout.iter().map(|x| x[i]).collect::<Vec<_>>()))
+            .collect();
+        let tracker_reference = AsrTrackerRtiReference {
+            track: std::array::from_fn(|k| [fitted[0][k + 1], fitted[1][k + 1], fitted[2][k + 1]]),
+            input: Default::default(),
+            previous_input: AsrTrackerRtiInput::from_array(self.previous_thrust),
+        };
+        let clock = Instant::now();
+        let step = self.tracker.solve(
+            &AsrTrackerRtiState::from_array(*state),
+            &tracker_reference,
+            &AsrTrackerRtiParams {
+                u_max: U_MAX,
+                r_max: R_MAX,
+            },
+        )?;
+        let track_time = clock.elapsed().as_secs_f64();
+        let thrust = step.input.to_array();
+        self.previous_thrust = thrust;
+        Ok(Record {
+            time: 0.0,
+            state: *state,
+            start: scenario.path.point(s0),
+            plan: tracker_reference.track[0],
+            thrust,
+            path_error: scenario.path.closest(p).0,
+            iterations: [plan.iterations, step.qp_iterations],
+            solve_time: [replan_time, track_time],
+            replanner_converged: plan.status == Status::Converged,
+        })
+    }
+}
+
+impl Default for TwoLayer {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Runs `scenario` until the robot reaches the path's end or the scenario's duration.
+pub fn run(scenario: &Scenario) -> Result<Run, SolveError> {
+    let mut layers = TwoLayer::new();
+    let mut plant = Plant::new(scenario.start);
+    let mut records = Vec::new();
+    let mut clamps = 0;
+    let mut reached_end = false;
+    let periods = (scenario.duration / T).ceil() as usize;
+    for k in 0..periods {
+        let mut record = layers.step(scenario, &plant.state)?;
+        record.time = k as f64 * T;
+        // The tracker's QP holds the thrust limits: nothing here clamps (counted, to prove it).
+        let applied = record.thrust.map(|f| f.clamp(-F_MAX, F_MAX));
+        clamps += usize::from(applied != record.thrust);
+        plant.advance(&applied, T);
+        records.push(record);
+        let (_, s) = scenario.path.closest([plant.state[0], plant.state[1]]);
+        if s >= scenario.path.length() - 0.05 {
+            reached_end = true;
+            break;
+        }
+    }
+    Ok(Run {
+        records,
+        reached_end,
+        clamps,
+    })
+}
