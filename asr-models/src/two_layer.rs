@@ -61,7 +61,7 @@ pub struct Record {
 pub struct Run {
     /// One record per period.
     pub records: Vec<Record>,
-    /// Whether the robot reached the path's end.
+    /// Whether the robot came within twice its radius of the path's last point.
     pub reached_end: bool,
     /// Thrusts changed by the loop after the tracker (none: the QP holds the limits).
     pub clamps: usize,
@@ -254,8 +254,10 @@ pub fn run(scenario: &Scenario) -> Result<Run, SolveError> {
         clamps += usize::from(applied != record.thrust);
         plant.advance(&applied, T);
         records.push(record);
-        let (_, s) = scenario.path.closest([plant.state[0], plant.state[1]]);
-        if s >= scenario.path.length() - 0.05 {
+        // The end: the path's last point within reach (the body's radius twice over).
+        let end = scenario.path.end();
+        let to_end = ((plant.state[0] - end[0]).powi(2) + (plant.state[1] - end[1]).powi(2)).sqrt();
+        if to_end <= 2.0 * ROBOT_RADIUS {
             reached_end = true;
             break;
         }

@@ -155,3 +155,47 @@ fn scenarios_a_and_b_reach_the_end_without_touching() {
         assert!(result.max_thrust() <= F_MAX + 1e-9);
     }
 }
+
+/// Scenario C, the S_obs sweep on A and B: the minimum clearance and the RMS path error
+/// both grow with S_obs at every step of the sweep (the paper's Fig. 12 claim), reported with
+/// the weights where the body touches.
+#[test]
+fn larger_obstacle_weights_keep_further_away_and_track_worse() {
+    use asr_models::scenario::Scenario;
+    use asr_models::two_layer::run;
+    for base in [Scenario::a(), Scenario::b()] {
+        let mut rows = Vec::new();
+        for s_obs in [10.0, 25.0, 50.0, 100.0, 200.0] {
+            let scenario = Scenario {
+                s_obs,
+                ..base.clone()
+            };
+            let result = run(&scenario).expect("the loop runs");
+            let clearance = result
+                .clearance(&scenario)
+                .into_iter()
+                .fold(f64::INFINITY, f64::min);
+            let (rms, _) = result.path_error();
+            rows.push((s_obs, clearance, rms, result.reached_end));
+        }
+        for (s_obs, clearance, rms, end) in &rows {
+            eprintln!(
+                "scenario {} S_obs {s_obs}: min clearance {clearance:.3} m{}, RMS error {rms:.3} m, reached end {end}",
+                base.name,
+                if *clearance <= 0.0 { " (touches)" } else { "" }
+            );
+        }
+        for w in rows.windows(2) {
+            assert!(
+                w[1].1 > w[0].1,
+                "{}: clearance grows with S_obs: {rows:?}",
+                base.name
+            );
+            assert!(
+                w[1].2 > w[0].2,
+                "{}: RMS error grows with S_obs: {rows:?}",
+                base.name
+            );
+        }
+    }
+}
