@@ -10,4 +10,5 @@ pub mod params;
 pub mod path;
 pub mod plant;
 pub mod scenario;
+pub mod summary;
 pub mod two_layer;

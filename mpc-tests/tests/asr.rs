@@ -199,3 +199,50 @@ fn larger_obstacle_weights_keep_further_away_and_track_worse() {
         }
     }
 }
+
+/// The summary's metrics on a run made up to know its answers: a heading rate that changes
+/// sign three times near the obstacle (twice counted: one change is below 0.05 rad/s), a
+/// thrust at its limit, a speed beyond the soft limit.
+#[test]
+fn summary_metrics_count_what_they_say() {
+    use asr_models::scenario::Scenario;
+    use asr_models::summary::{Spread, Summary};
+    use asr_models::two_layer::{Record, Run};
+    let scenario = Scenario::a();
+    let record = |x: f64, u: f64, r: f64, f: f64| Record {
+        time: 0.0,
+        state: [x, 10.0, 0.0, u, r],
+        start: [x, 10.0],
+        plan: [x, 10.0, 0.0],
+        thrust: [f, 0.0, 0.0, 0.0],
+        path_error: 0.1,
+        iterations: [3, 5],
+        solve_time: [1e-5, 2e-4],
+        replanner_converged: true,
+    };
+    let run = Run {
+        records: vec![
+            record(5.5, 0.2, 0.1, 0.5),
+            record(5.6, 0.2, -0.1, 3.0),
+            record(5.7, 0.2, 0.01, 0.5),
+            record(5.8, 1.2, 0.2, 0.5),
+            record(9.0, 0.2, -0.3, 0.5),
+        ],
+        reached_end: true,
+        clamps: 0,
+    };
+    let s = Summary::new(&scenario, &run);
+    assert_eq!(s.heading_oscillation, 2);
+    assert_eq!(s.periods_at_thrust_limit, 1);
+    assert_eq!(s.soft_limit_violations, 1);
+    assert!((s.rms_error - 0.1).abs() < 1e-12 && s.max_thrust == 3.0);
+    assert_eq!(
+        Spread::of(vec![3.0, 1.0, 2.0]),
+        Spread {
+            median: 2.0,
+            p99: 3.0,
+            max: 3.0
+        }
+    );
+    assert!(s.markdown_row().starts_with("| A | 50 | yes |"));
+}

@@ -1,0 +1,193 @@
+//! What a run is judged by: clearance, path error, thrust use, limit violations, heading
+//! oscillation near obstacles, and the two layers' solve times and iterations.
+
+use serde::Serialize;
+
+use crate::params::{F_MAX, R_MAX, U_MAX};
+use crate::scenario::Scenario;
+use crate::two_layer::Run;
+
+/// Median, 99th percentile and largest of a sample.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Spread {
+    /// Median.
+    pub median: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// Largest.
+    pub max: f64,
+}
+
+impl Spread {
+    /// Of `values` (empty gives zeros).
+    pub fn of(mut values: Vec<f64>) -> Spread {
+        if values.is_empty() {
+            return Spread::default();
+        }
+        values.sort_by(f64::total_cmp);
+        let at = |q: f64| values[((values.len() - 1) as f64 * q).round() as usize];
+        Spread {
+            median: at(0.5),
+            p99: at(0.99),
+            max: values[values.len() - 1],
+        }
+    }
+}
+
+/// The summary of one run.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Summary {
+    /// The scenario's name.
+    pub scenario: String,
+    /// The obstacle weight.
+    pub s_obs: f64,
+    /// Periods run.
+    pub periods: usize,
+    /// Whether the end was reached.
+    pub reached_end: bool,
+    /// The body's smallest clearance to each obstacle [m] (negative: touching).
+    pub min_clearance: Vec<f64>,
+    /// RMS distance to the global path [m].
+    pub rms_error: f64,
+    /// Largest distance to the global path [m].
+    pub max_error: f64,
+    /// Largest thrust magnitude [N].
+    pub max_thrust: f64,
+    /// Periods with some thruster at its limit.
+    pub periods_at_thrust_limit: usize,
+    /// Periods beyond the soft state limits (|u| > 1 m/s or |r| > 2 rad/s).
+    pub soft_limit_violations: usize,
+    /// Thrusts the loop changed after the tracker (0: the QP holds the limits).
+    pub clamps: usize,
+    /// Sign changes of the heading rate larger than 0.05 rad/s within 1 m of an obstacle.
+    pub heading_oscillation: usize,
+    /// Re-planner and tracker solve times [s].
+    pub solve_time: [Spread; 2],
+    /// Re-planner SQP iterations and tracker QP iterations.
+    pub iterations: [Spread; 2],
+}
+
+impl Summary {
+    /// The summary of `run` on `scenario`.
+    pub fn new(scenario: &Scenario, run: &Run) -> Summary {
+        let (rms_error, max_error) = run.path_error();
+        let near = |p: [f64; 2]| scenario.obstacles.iter().any(|o| o.distance(p) <= 1.0);
+        let mut heading_oscillation = 0;
+        let mut last_sign = 0.0;
+        for r in &run.records {
+            let rate = r.state[4];
+            if rate.abs() > 0.05 && near([r.state[0], r.state[1]]) {
+                let sign = rate.signum();
+                if last_sign != 0.0 && sign != last_sign {
+                    heading_oscillation += 1;
+                }
+                last_sign = sign;
+            }
+        }
+        let layer = |f: &dyn Fn(&crate::two_layer::Record) -> f64| {
+            Spread::of(run.records.iter().map(f).collect())
+        };
+        Summary {
+            scenario: scenario.name.clone(),
+            s_obs: scenario.s_obs,
+            periods: run.records.len(),
+            reached_end: run.reached_end,
+            min_clearance: run.clearance(scenario),
+            rms_error,
+            max_error,
+            max_thrust: run.max_thrust(),
+            periods_at_thrust_limit: run
+                .records
+                .iter()
+                .filter(|r| r.thrust.iter().any(|f| f.abs() >= F_MAX - 1e-6))
+                .count(),
+            soft_limit_violations: run
+                .records
+                .iter()
+                .filter(|r| r.state[3].abs() > U_MAX || r.state[4].abs() > R_MAX)
+                .count(),
+            clamps: run.clamps,
+            heading_oscillation,
+            solve_time: [layer(&|r| r.solve_time[0]), layer(&|r| r.solve_time[1])],
+            iterations: [
+                layer(&|r| r.iterations[0] as f64),
+                layer(&|r| r.iterations[1] as f64),
+            ],
+        }
+    }
+
+    /// The header of [`Summary::markdown_row`].
+    pub fn markdown_header() -> &'static str {
+        "| scenario | S_obs | reached end | min clearance [m] | RMS / max error [m] | max thrust [N] | periods at a thrust limit | soft-limit violations | clamps | heading oscillation | re-planner time median / p99 / max [us] | tracker time median / p99 / max [us] | re-planner iterations median / max |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+    }
+
+    /// One Markdown table row.
+    pub fn markdown_row(&self) -> String {
+        let us = |s: &Spread| {
+            format!(
+                "{:.0} / {:.0} / {:.0}",
+                s.median * 1e6,
+                s.p99 * 1e6,
+                s.max * 1e6
+            )
+        };
+        let clearance: Vec<String> = self
+            .min_clearance
+            .iter()
+            .map(|c| format!("{c:.3}"))
+            .collect();
+        format!(
+            "| {} | {} | {} | {} | {:.3} / {:.3} | {:.3} | {} | {} | {} | {} | {} | {} | {:.0} / {:.0} |",
+            self.scenario,
+            self.s_obs,
+            if self.reached_end { "yes" } else { "no" },
+            clearance.join(", "),
+            self.rms_error,
+            self.max_error,
+            self.max_thrust,
+            self.periods_at_thrust_limit,
+            self.soft_limit_violations,
+            self.clamps,
+            self.heading_oscillation,
+            us(&self.solve_time[0]),
+            us(&self.solve_time[1]),
+            self.iterations[0].median,
+            self.iterations[0].max,
+        )
+    }
+}
+
+/// The run as CSV: time, state, start point, local plan, thrusts, errors, per-layer
+/// iterations and solve times.
+pub fn csv(run: &Run) -> String {
+    let mut out = String::from(
+        "time,x,y,theta,u,r,start_x,start_y,plan_x,plan_y,plan_theta,f1,f2,f3,f4,path_error,replanner_iterations,tracker_iterations,replanner_time,tracker_time\n",
+    );
+    for r in &run.records {
+        let s = &r.state;
+        out.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            r.time,
+            s[0],
+            s[1],
+            s[2],
+            s[3],
+            s[4],
+            r.start[0],
+            r.start[1],
+            r.plan[0],
+            r.plan[1],
+            r.plan[2],
+            r.thrust[0],
+            r.thrust[1],
+            r.thrust[2],
+            r.thrust[3],
+            r.path_error,
+            r.iterations[0],
+            r.iterations[1],
+            r.solve_time[0],
+            r.solve_time[1]
+        ));
+    }
+    out
+}
