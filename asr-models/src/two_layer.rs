@@ -54,6 +54,8 @@ pub struct Record {
     pub solve_time: [f64; 2],
     /// Whether the re-planner converged.
     pub replanner_converged: bool,
+    /// Whether the tracker's QP was solved (else it stopped at its iteration cap).
+    pub tracker_converged: bool,
 }
 
 /// A whole run.
@@ -228,6 +230,7 @@ impl TwoLayer {
             iterations: [plan.iterations, step.qp_iterations],
             solve_time: [replan_time, track_time],
             replanner_converged: plan.status == Status::Converged,
+            tracker_converged: step.status == Status::Converged,
         })
     }
 }

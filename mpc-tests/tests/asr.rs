@@ -136,6 +136,27 @@ fn scenarios_a_and_b_reach_the_end_without_touching() {
             .iter()
             .filter(|r| r.replanner_converged)
             .count();
+        let tracked = result
+            .records
+            .iter()
+            .filter(|r| r.tracker_converged)
+            .count();
+        let qp_max = result
+            .records
+            .iter()
+            .map(|r| r.iterations[1])
+            .max()
+            .unwrap_or(0);
+        eprintln!(
+            "scenario {}: tracker QP solved in {tracked} periods, at most {qp_max} QP iterations",
+            scenario.name
+        );
+        assert_eq!(
+            tracked,
+            result.records.len(),
+            "{}: the tracker's QP is always solved",
+            scenario.name
+        );
         eprintln!(
             "scenario {}: {} periods, reached end {}, clearance {:?}, RMS error {rms:.3} m, max {max:.3} m, max thrust {:.3} N, re-planner converged in {converged}",
             scenario.name,
@@ -219,6 +240,7 @@ fn summary_metrics_count_what_they_say() {
         iterations: [3, 5],
         solve_time: [1e-5, 2e-4],
         replanner_converged: true,
+        tracker_converged: true,
     };
     let run = Run {
         records: vec![
