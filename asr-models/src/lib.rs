@@ -6,6 +6,7 @@
 //! ([`two_layer`]).
 
 pub mod controllers;
+pub mod figures;
 pub mod params;
 pub mod path;
 pub mod plant;

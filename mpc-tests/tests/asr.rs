@@ -268,3 +268,39 @@ fn summary_metrics_count_what_they_say() {
     );
     assert!(s.markdown_row().starts_with("| A | 50 | yes |"));
 }
+
+/// The figures render, text included, without system font libraries: a short run's path
+/// and thrust figures and a sweep figure, in SVG and PNG.
+#[test]
+fn figures_render_in_svg_and_png() {
+    use asr_models::figures::{run_figures, sweep_figure};
+    use asr_models::scenario::Scenario;
+    use asr_models::two_layer::run;
+    let scenario = Scenario {
+        duration: 3.0,
+        ..Scenario::a()
+    };
+    let result = run(&scenario).expect("the loop runs");
+    let dir = std::env::temp_dir().join(format!("asr-figures-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    run_figures(&dir, &scenario, &result).expect("figures");
+    sweep_figure(
+        &dir,
+        &[("A".into(), 10.0, 0.1, 0.2), ("A".into(), 50.0, 0.2, 0.3)],
+    )
+    .expect("sweep");
+    for name in [
+        "A_path.svg",
+        "A_path.png",
+        "A_thrust.svg",
+        "A_thrust.png",
+        "sweep.svg",
+        "sweep.png",
+    ] {
+        let bytes = std::fs::read(dir.join(name)).unwrap_or_default();
+        assert!(bytes.len() > 1000, "{name}: {} bytes", bytes.len());
+    }
+    let svg = std::fs::read_to_string(dir.join("A_path.svg")).unwrap();
+    assert!(svg.contains("scenario A"), "the title is drawn as text");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -1,5 +1,7 @@
 //! `asr`: runs the ASR's scenarios through the two-layer controller and writes, per run, a
-//! CSV of every period, and for all runs a summary (JSON and a Markdown table).
+//! CSV of every period and its figures (path with obstacles and local plans, thrusts with
+//! their limits; SVG and PNG), and for all runs a summary (JSON and a Markdown table) and,
+//! for a sweep, the S_obs figure.
 //!
 //! `asr run A`, `asr all` (A and B), `asr sweep` (scenario C: S_obs 10, 25, 50, 100, 200 on
 //! A and B); `--out DIR` (default `results`).
@@ -7,6 +9,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use asr_models::figures::{run_figures, sweep_figure};
 use asr_models::scenario::Scenario;
 use asr_models::summary::{Summary, csv};
 use asr_models::two_layer::run;
@@ -98,7 +101,30 @@ fn main() -> ExitCode {
             eprintln!("{}: {e}", path.display());
             return ExitCode::FAILURE;
         }
+        if let Err(e) = run_figures(&cli.out, s, &result) {
+            eprintln!("figures of {}: {e}", s.name);
+            return ExitCode::FAILURE;
+        }
         summaries.push(Summary::new(s, &result));
+    }
+    // The sweep's figure: runs named `C<base>-<S_obs>`.
+    let rows: Vec<(String, f64, f64, f64)> = summaries
+        .iter()
+        .filter_map(|s| {
+            let base = s.scenario.strip_prefix('C')?.split('-').next()?.to_string();
+            let clearance = s
+                .min_clearance
+                .iter()
+                .copied()
+                .fold(f64::INFINITY, f64::min);
+            Some((base, s.s_obs, clearance, s.rms_error))
+        })
+        .collect();
+    if !rows.is_empty()
+        && let Err(e) = sweep_figure(&cli.out, &rows)
+    {
+        eprintln!("sweep figure: {e}");
+        return ExitCode::FAILURE;
     }
     let mut markdown = format!("{}\n", Summary::markdown_header());
     for s in &summaries {
