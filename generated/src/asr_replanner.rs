@@ -336,6 +336,40 @@ impl AsrReplanner {
         let t152: S = t151 / t39;
         (t40, [t60, t70], [t92, t133, t152])
     }
+    ///Penalty 0's value alone (what the objective sums).
+    #[allow(unused_variables, clippy::all)]
+    pub fn penalty0_value<S: ::mpc_runtime::Scalar>(
+        x: &[S; 3usize],
+        p: &[S; 2usize],
+        e: &[S; 3usize],
+    ) -> S {
+        let t0: S = x[0usize];
+        let t1: S = x[1usize];
+        let t4: S = p[0usize];
+        let t5: S = p[1usize];
+        let t17: S = e[0usize];
+        let t18: S = e[1usize];
+        let t19: S = e[2usize];
+        let t20: S = ::mpc_runtime::Scalar::powi(t4, 2i32);
+        let t21: S = t5 * t20;
+        let t22: S = t0 - t17;
+        let t23: S = ::mpc_runtime::Scalar::powi(t22, 2i32);
+        let t24: S = t1 - t18;
+        let t25: S = ::mpc_runtime::Scalar::powi(t24, 2i32);
+        let t26: S = t23 + t25;
+        let t29: S = t26 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
+        let t30: S = ::mpc_runtime::Scalar::sqrt(t29);
+        let t31: S = t30 - t19;
+        let t32: S = ::mpc_runtime::Scalar::powi(t31, 2i32);
+        let t33: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t32;
+        let t34: S = ::mpc_runtime::Scalar::sqrt(t33);
+        let t35: S = t31 + t34;
+        let t36: S = ::mpc_runtime::Scalar::powi(t35, 2i32);
+        let t38: S = t36 / <S as ::mpc_runtime::Scalar>::constant(4.0);
+        let t39: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t38;
+        let t40: S = t21 / t39;
+        t40
+    }
     ///The declared continuous dynamics: `x' = f(x, u, p)`.
     #[allow(unused_variables, clippy::all)]
     pub fn dynamics<S: ::mpc_runtime::Scalar>(
@@ -421,6 +455,17 @@ impl AsrReplanner {
         let t1: S = x[1usize];
         let t2: S = x[2usize];
         ([t0, t1, t2], [])
+    }
+    /// The observed quantities alone (what the objective needs).
+    #[allow(unused_variables, clippy::all)]
+    pub fn observed<S: ::mpc_runtime::Scalar>(
+        x: &[S; 3usize],
+        p: &[S; 2usize],
+    ) -> [S; 3usize] {
+        let t0: S = x[0usize];
+        let t1: S = x[1usize];
+        let t2: S = x[2usize];
+        [t0, t1, t2]
     }
 }
 impl<T> ::mpc_runtime::mpc::Model for AsrReplanner<T> {
@@ -2283,7 +2328,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
         let mut x = state.to_array();
         for k in 0..15usize {
             x = AsrReplanner::step(&x, &moves[k.min(1usize)], &p);
-            let (obs, _) = AsrReplanner::observe(&x, &p);
+            let obs = AsrReplanner::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
@@ -2292,7 +2337,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
             cost += <T as ::mpc_runtime::Scalar>::constant(0.5) * e * e;
             if k + 1 == 15usize {}
             for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
-                cost += AsrReplanner::penalty0(&x, &p, &e).0;
+                cost += AsrReplanner::penalty0_value(&x, &p, &e);
             }
         }
         for j in 0..2usize {

@@ -4073,6 +4073,19 @@ impl AsrTrackerRti {
         let t4: S = x[4usize];
         ([t0, t1, t2, t3, t4], [])
     }
+    /// The observed quantities alone (what the objective needs).
+    #[allow(unused_variables, clippy::all)]
+    pub fn observed<S: ::mpc_runtime::Scalar>(
+        x: &[S; 5usize],
+        p: &[S; 2usize],
+    ) -> [S; 5usize] {
+        let t0: S = x[0usize];
+        let t1: S = x[1usize];
+        let t2: S = x[2usize];
+        let t3: S = x[3usize];
+        let t4: S = x[4usize];
+        [t0, t1, t2, t3, t4]
+    }
 }
 impl<T> ::mpc_runtime::mpc::Model for AsrTrackerRti<T> {
     const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
@@ -6251,7 +6264,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
         let mut x = state.to_array();
         for k in 0..20usize {
             x = AsrTrackerRti::step(&x, &moves[k.min(1usize)], &p);
-            let (obs, _) = AsrTrackerRti::observe(&x, &p);
+            let obs = AsrTrackerRti::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];

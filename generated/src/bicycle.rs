@@ -771,6 +771,18 @@ impl Bicycle {
         let t3: S = x[3usize];
         ([t0, t1, t2, t3], [])
     }
+    /// The observed quantities alone (what the objective needs).
+    #[allow(unused_variables, clippy::all)]
+    pub fn observed<S: ::mpc_runtime::Scalar>(
+        x: &[S; 4usize],
+        p: &[S; 0usize],
+    ) -> [S; 4usize] {
+        let t0: S = x[0usize];
+        let t1: S = x[1usize];
+        let t2: S = x[2usize];
+        let t3: S = x[3usize];
+        [t0, t1, t2, t3]
+    }
 }
 impl<T> ::mpc_runtime::mpc::Model for Bicycle<T> {
     const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
@@ -5261,7 +5273,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Bicycle<T> {
         let mut x = state.to_array();
         for k in 0..15usize {
             x = Bicycle::step(&x, &moves[k.min(2usize)], &p);
-            let (obs, _) = Bicycle::observe(&x, &p);
+            let obs = Bicycle::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];

@@ -242,6 +242,16 @@ impl DoubleIntegrator {
         let t1: S = x[1usize];
         ([t0, t1], [])
     }
+    /// The observed quantities alone (what the objective needs).
+    #[allow(unused_variables, clippy::all)]
+    pub fn observed<S: ::mpc_runtime::Scalar>(
+        x: &[S; 2usize],
+        p: &[S; 0usize],
+    ) -> [S; 2usize] {
+        let t0: S = x[0usize];
+        let t1: S = x[1usize];
+        [t0, t1]
+    }
 }
 impl<T> ::mpc_runtime::mpc::Model for DoubleIntegrator<T> {
     const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
@@ -1395,7 +1405,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
         let mut x = state.to_array();
         for k in 0..20usize {
             x = DoubleIntegrator::step(&x, &moves[k.min(3usize)], &p);
-            let (obs, _) = DoubleIntegrator::observe(&x, &p);
+            let obs = DoubleIntegrator::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];

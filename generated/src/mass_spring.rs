@@ -270,6 +270,17 @@ impl MassSpring {
         let t6: S = t0 * <S as ::mpc_runtime::Scalar>::constant(2.0);
         ([t0, t1, t6], [])
     }
+    /// The observed quantities alone (what the objective needs).
+    #[allow(unused_variables, clippy::all)]
+    pub fn observed<S: ::mpc_runtime::Scalar>(
+        x: &[S; 2usize],
+        p: &[S; 2usize],
+    ) -> [S; 3usize] {
+        let t0: S = x[0usize];
+        let t1: S = x[1usize];
+        let t6: S = t0 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        [t0, t1, t6]
+    }
 }
 impl<T> ::mpc_runtime::mpc::Model for MassSpring<T> {
     const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
@@ -3426,7 +3437,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
         let mut x = state.to_array();
         for k in 0..15usize {
             x = MassSpring::step(&x, &moves[k.min(2usize)], &p);
-            let (obs, _) = MassSpring::observe(&x, &p);
+            let obs = MassSpring::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
             let v = -p[1usize] - obs[1usize];

@@ -327,6 +327,36 @@ impl ObstacleUnicycle {
         let t359: S = t358 / t115;
         (t116, [t267, t277], [t299, t340, t359])
     }
+    ///Penalty 0's value alone (what the objective sums).
+    #[allow(unused_variables, clippy::all)]
+    pub fn penalty0_value<S: ::mpc_runtime::Scalar>(
+        x: &[S; 3usize],
+        p: &[S; 0usize],
+        e: &[S; 3usize],
+    ) -> S {
+        let t0: S = x[0usize];
+        let t1: S = x[1usize];
+        let t94: S = e[0usize];
+        let t95: S = e[1usize];
+        let t96: S = e[2usize];
+        let t98: S = t0 - t94;
+        let t99: S = ::mpc_runtime::Scalar::powi(t98, 2i32);
+        let t100: S = t1 - t95;
+        let t101: S = ::mpc_runtime::Scalar::powi(t100, 2i32);
+        let t102: S = t99 + t101;
+        let t105: S = t102 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
+        let t106: S = ::mpc_runtime::Scalar::sqrt(t105);
+        let t107: S = t106 - t96;
+        let t108: S = ::mpc_runtime::Scalar::powi(t107, 2i32);
+        let t109: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t108;
+        let t110: S = ::mpc_runtime::Scalar::sqrt(t109);
+        let t111: S = t107 + t110;
+        let t112: S = ::mpc_runtime::Scalar::powi(t111, 2i32);
+        let t114: S = t112 / <S as ::mpc_runtime::Scalar>::constant(4.0);
+        let t115: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t114;
+        let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.5) / t115;
+        t116
+    }
     ///The declared continuous dynamics: `x' = f(x, u, p)`.
     #[allow(unused_variables, clippy::all)]
     pub fn dynamics<S: ::mpc_runtime::Scalar>(
@@ -606,6 +636,16 @@ impl ObstacleUnicycle {
         let t0: S = x[0usize];
         let t1: S = x[1usize];
         ([t0, t1], [])
+    }
+    /// The observed quantities alone (what the objective needs).
+    #[allow(unused_variables, clippy::all)]
+    pub fn observed<S: ::mpc_runtime::Scalar>(
+        x: &[S; 3usize],
+        p: &[S; 0usize],
+    ) -> [S; 2usize] {
+        let t0: S = x[0usize];
+        let t1: S = x[1usize];
+        [t0, t1]
     }
 }
 impl<T> ::mpc_runtime::mpc::Model for ObstacleUnicycle<T> {
@@ -5475,14 +5515,14 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
         let mut x = state.to_array();
         for k in 0..15usize {
             x = ObstacleUnicycle::step(&x, &moves[k.min(2usize)], &p);
-            let (obs, _) = ObstacleUnicycle::observe(&x, &p);
+            let obs = ObstacleUnicycle::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
             if k + 1 == 15usize {}
             for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
-                cost += ObstacleUnicycle::penalty0(&x, &p, &e).0;
+                cost += ObstacleUnicycle::penalty0_value(&x, &p, &e);
             }
         }
         for j in 0..3usize {

@@ -262,6 +262,16 @@ impl RateLimited {
         let t1: S = x[1usize];
         ([t0, t1], [])
     }
+    /// The observed quantities alone (what the objective needs).
+    #[allow(unused_variables, clippy::all)]
+    pub fn observed<S: ::mpc_runtime::Scalar>(
+        x: &[S; 2usize],
+        p: &[S; 1usize],
+    ) -> [S; 2usize] {
+        let t0: S = x[0usize];
+        let t1: S = x[1usize];
+        [t0, t1]
+    }
 }
 impl<T> ::mpc_runtime::mpc::Model for RateLimited<T> {
     const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
@@ -1833,7 +1843,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
         let mut x = state.to_array();
         for k in 0..12usize {
             x = RateLimited::step(&x, &moves[k.min(3usize)], &p);
-            let (obs, _) = RateLimited::observe(&x, &p);
+            let obs = RateLimited::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];

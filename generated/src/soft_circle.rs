@@ -266,6 +266,23 @@ impl SoftCircle {
         let t21: S = t14 * <S as ::mpc_runtime::Scalar>::constant(2.0);
         ([t0, t1, t16], [t20, t21])
     }
+    /// The observed quantities alone (what the objective needs).
+    #[allow(unused_variables, clippy::all)]
+    pub fn observed<S: ::mpc_runtime::Scalar>(
+        x: &[S; 2usize],
+        p: &[S; 3usize],
+    ) -> [S; 3usize] {
+        let t0: S = x[0usize];
+        let t1: S = x[1usize];
+        let t4: S = p[0usize];
+        let t5: S = p[1usize];
+        let t12: S = t0 - t4;
+        let t13: S = ::mpc_runtime::Scalar::powi(t12, 2i32);
+        let t14: S = t1 - t5;
+        let t15: S = ::mpc_runtime::Scalar::powi(t14, 2i32);
+        let t16: S = t13 + t15;
+        [t0, t1, t16]
+    }
 }
 impl<T> ::mpc_runtime::mpc::Model for SoftCircle<T> {
     const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
@@ -1247,7 +1264,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
         let mut x = state.to_array();
         for k in 0..12usize {
             x = SoftCircle::step(&x, &moves[k.min(2usize)], &p);
-            let (obs, _) = SoftCircle::observe(&x, &p);
+            let obs = SoftCircle::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];

@@ -475,6 +475,23 @@ impl Unicycle {
         let t237: S = <S as ::mpc_runtime::Scalar>::constant(0.2) * t101;
         ([t96, t98, t2], [t237, t95])
     }
+    /// The observed quantities alone (what the objective needs).
+    #[allow(unused_variables, clippy::all)]
+    pub fn observed<S: ::mpc_runtime::Scalar>(
+        x: &[S; 3usize],
+        p: &[S; 0usize],
+    ) -> [S; 3usize] {
+        let t0: S = x[0usize];
+        let t1: S = x[1usize];
+        let t2: S = x[2usize];
+        let t5: S = ::mpc_runtime::Scalar::cos(t2);
+        let t7: S = ::mpc_runtime::Scalar::sin(t2);
+        let t95: S = t5 * <S as ::mpc_runtime::Scalar>::constant(0.2);
+        let t96: S = t0 + t95;
+        let t97: S = t7 * <S as ::mpc_runtime::Scalar>::constant(0.2);
+        let t98: S = t1 + t97;
+        [t96, t98, t2]
+    }
 }
 impl<T> ::mpc_runtime::mpc::Model for Unicycle<T> {
     const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
@@ -3505,7 +3522,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
         let mut x = state.to_array();
         for k in 0..15usize {
             x = Unicycle::step(&x, &moves[k.min(2usize)], &p);
-            let (obs, _) = Unicycle::observe(&x, &p);
+            let obs = Unicycle::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
@@ -4243,6 +4260,23 @@ impl UnicycleLooped {
         let t101: S = -t7;
         let t237: S = <S as ::mpc_runtime::Scalar>::constant(0.2) * t101;
         ([t96, t98, t2], [t237, t95])
+    }
+    /// The observed quantities alone (what the objective needs).
+    #[allow(unused_variables, clippy::all)]
+    pub fn observed<S: ::mpc_runtime::Scalar>(
+        x: &[S; 3usize],
+        p: &[S; 0usize],
+    ) -> [S; 3usize] {
+        let t0: S = x[0usize];
+        let t1: S = x[1usize];
+        let t2: S = x[2usize];
+        let t5: S = ::mpc_runtime::Scalar::cos(t2);
+        let t7: S = ::mpc_runtime::Scalar::sin(t2);
+        let t95: S = t5 * <S as ::mpc_runtime::Scalar>::constant(0.2);
+        let t96: S = t0 + t95;
+        let t97: S = t7 * <S as ::mpc_runtime::Scalar>::constant(0.2);
+        let t98: S = t1 + t97;
+        [t96, t98, t2]
     }
 }
 impl<T> ::mpc_runtime::mpc::Model for UnicycleLooped<T> {
@@ -5454,7 +5488,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
         let mut x = state.to_array();
         for k in 0..15usize {
             x = UnicycleLooped::step(&x, &moves[k.min(2usize)], &p);
-            let (obs, _) = UnicycleLooped::observe(&x, &p);
+            let obs = UnicycleLooped::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];

@@ -160,6 +160,8 @@ pub struct ModelFunctions {
     pub observe_jacobian: (Vec<crate::condense::Entry>, Vec<crate::symbolic::Id>),
     /// The observed values and the non-constant entries of `d y / d x`, as code.
     pub observe: StraightLine,
+    /// The observed values alone (for the objective).
+    pub observed: StraightLine,
     /// Scalar run-time parameters.
     pub params: usize,
     /// Per penalty: its code (value, gradient, packed Hessian), arguments, the array it
@@ -171,6 +173,8 @@ pub struct ModelFunctions {
 pub struct PenaltyFunction {
     /// Value, gradient and packed Hessian, as code.
     pub code: StraightLine,
+    /// The value alone (for the objective).
+    pub value: StraightLine,
     /// The states it depends on.
     pub args: Vec<usize>,
     /// The run-time array it sums over (its index among the arrays and its field name).
@@ -223,6 +227,7 @@ impl ModelFunctions {
             outputs: straight_line(g, &lowered.outputs, &s, "t", &arg),
             linearize: straight_line(g, &lin_outputs, &s, "t", &arg),
             observe: straight_line(g, &obs_outputs, &s, "t", &arg),
+            observed: straight_line(g, &jac.observed, &s, "t", &arg),
             penalties: jac
                 .penalties
                 .iter()
@@ -239,6 +244,7 @@ impl ModelFunctions {
                         .collect();
                     PenaltyFunction {
                         code: straight_line(g, &outputs, &s, "t", &arg_from(first)),
+                        value: straight_line(g, &[d.value], &s, "t", &arg_from(first)),
                         args: d.args.clone(),
                         array: p.over.clone(),
                         fields: d.fields.len(),
@@ -285,6 +291,11 @@ impl ModelFunctions {
             );
             quote!({ #b (#a, #j) })
         };
+        let observed = {
+            let b = &self.observed.body;
+            let a = array(&self.observed, 0..no);
+            quote!({ #b #a })
+        };
         let rhs_doc = match model.discretization {
             Discretization::Discrete => "The declared dynamics: `x+ = f(x, u, p)`.",
             _ => "The declared continuous dynamics: `x' = f(x, u, p)`.",
@@ -311,12 +322,22 @@ impl ModelFunctions {
                  its arguments `({})` and their Hessian (packed lower triangle).",
                 args.join(", ")
             );
+            let vname = format_ident!("penalty{}_value", j);
+            let (vb, vv) = (&pf.value.body, &pf.value.values[0]);
+            let vdoc = format!("Penalty {j}'s value alone (what the objective sums).");
             quote! {
                 #[doc = #doc]
                 #allow
                 pub fn #fname<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np], e: &[S; #nf]) -> (S, [S; #na], [S; #nh]) {
                     #b
                     (#value, [ #( #grad ),* ], [ #( #hess ),* ])
+                }
+
+                #[doc = #vdoc]
+                #allow
+                pub fn #vname<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np], e: &[S; #nf]) -> S {
+                    #vb
+                    #vv
                 }
             }
         });
@@ -342,6 +363,10 @@ impl ModelFunctions {
             #[doc = #obs_doc]
             #allow
             pub fn observe<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np]) -> ([S; #no], [S; #noj]) #obs
+
+            /// The observed quantities alone (what the objective needs).
+            #allow
+            pub fn observed<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np]) -> [S; #no] #observed
         }
     }
 }

@@ -646,9 +646,10 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
         penalty_finite.extend(
             quote!(&& self.#fh.iter().all(|r| finite(r)) && self.#fg.iter().all(|r| finite(r))),
         );
+        let vname = format_ident!("penalty{}_value", j);
         penalty_cost.extend(quote! {
             for e in #entries {
-                cost += #name::#fname(&x, &p, &e).0;
+                cost += #name::#vname(&x, &p, &e);
             }
         });
     }
@@ -1041,7 +1042,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 let mut x = state.to_array();
                 for k in 0..#np {
                     x = #name::step(&x, &moves[k.min(#last_move)], &p);
-                    let (obs, _) = #name::observe(&x, &p);
+                    let obs = #name::observed(&x, &p);
                     #stage_cost
                     if k + 1 == #np {
                         #terminal_cost
