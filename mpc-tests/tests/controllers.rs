@@ -193,19 +193,7 @@ fn unicycle_rhs(x: &[f64; 3], u: &[f64; 2]) -> [f64; 3] {
 }
 
 fn unicycle(x: &[f64; 3], u: &[f64; 2]) -> [f64; 3] {
-    let h = 0.05;
-    let mut x = *x;
-    for _ in 0..2 {
-        let add = |a: &[f64; 3], k: &[f64; 3], c: f64| -> [f64; 3] {
-            std::array::from_fn(|i| a[i] + c * k[i])
-        };
-        let k1 = unicycle_rhs(&x, u);
-        let k2 = unicycle_rhs(&add(&x, &k1, h / 2.0), u);
-        let k3 = unicycle_rhs(&add(&x, &k2, h / 2.0), u);
-        let k4 = unicycle_rhs(&add(&x, &k3, h), u);
-        x = std::array::from_fn(|i| x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
-    }
-    x
+    mpc_tests::rk4(|x| unicycle_rhs(x, u), x, 0.1, 2)
 }
 
 fn rate_limited(x: &[f64; 2], q: &[f64; 2]) -> [f64; 2] {

@@ -51,19 +51,7 @@ pub(crate) fn asr_rhs(x: &[f64; 5], f: &[f64; 4]) -> [f64; 5] {
 }
 
 pub(crate) fn asr_rk4(x: &[f64; 5], f: &[f64; 4], dt: f64, substeps: usize) -> [f64; 5] {
-    let h = dt / substeps as f64;
-    let mut x = *x;
-    let add = |a: &[f64; 5], k: &[f64; 5], c: f64| -> [f64; 5] {
-        std::array::from_fn(|i| a[i] + c * k[i])
-    };
-    for _ in 0..substeps {
-        let k1 = asr_rhs(&x, f);
-        let k2 = asr_rhs(&add(&x, &k1, h / 2.0), f);
-        let k3 = asr_rhs(&add(&x, &k2, h / 2.0), f);
-        let k4 = asr_rhs(&add(&x, &k3, h), f);
-        x = std::array::from_fn(|i| x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
-    }
-    x
+    mpc_tests::rk4(|x| asr_rhs(x, f), x, dt, substeps)
 }
 
 #[test]

@@ -37,19 +37,7 @@ fn bicycle_rhs(x: &[f64; 4], u: &[f64; 2]) -> [f64; 4] {
 }
 
 fn bicycle(x: &[f64; 4], u: &[f64; 2]) -> [f64; 4] {
-    let h = 0.05;
-    let mut x = *x;
-    let add = |a: &[f64; 4], k: &[f64; 4], c: f64| -> [f64; 4] {
-        std::array::from_fn(|i| a[i] + c * k[i])
-    };
-    for _ in 0..2 {
-        let k1 = bicycle_rhs(&x, u);
-        let k2 = bicycle_rhs(&add(&x, &k1, h / 2.0), u);
-        let k3 = bicycle_rhs(&add(&x, &k2, h / 2.0), u);
-        let k4 = bicycle_rhs(&add(&x, &k3, h), u);
-        x = std::array::from_fn(|i| x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
-    }
-    x
+    mpc_tests::rk4(|x| bicycle_rhs(x, u), x, 0.1, 2)
 }
 
 fn close(a: f64, b: f64) -> bool {

@@ -10,7 +10,7 @@ use proc_macro2::TokenStream;
 use quote::{format_ident, quote};
 
 use crate::condense::{Jacobians, Layout, classify};
-use crate::model::{Discretization, Limit, Lowered, Mode, Model, Quantity, Runtime};
+use crate::model::{Discretization, Limit, Lowered, Mode, Model, Quantity};
 use code::straight_line;
 
 pub use code::StraightLine;
@@ -379,14 +379,7 @@ fn description(model: &Model, layout: &Layout) -> TokenStream {
         let s = v.iter().map(|i| i.to_string());
         quote!(&[ #( #s ),* ])
     };
-    let scalars: Vec<syn::Ident> = model
-        .runtime
-        .iter()
-        .filter_map(|r| match r {
-            Runtime::Scalar(n) => Some(n.clone()),
-            Runtime::Array { .. } => None,
-        })
-        .collect();
+    let scalars: Vec<syn::Ident> = model.scalars().cloned().collect();
     let outputs: Vec<syn::Ident> = model.outputs.iter().map(|(n, _)| n.clone()).collect();
     let quantity = |q: &Quantity| match *q {
         Quantity::State(k) => quote!(#rt::Quantity::State(#k)),
@@ -433,16 +426,9 @@ fn description(model: &Model, layout: &Layout) -> TokenStream {
         Some((k, _)) => quote!(Some(#k)),
         None => quote!(None),
     });
-    let arrays = model.runtime.iter().filter_map(|r| match r {
-        Runtime::Array {
-            name,
-            capacity,
-            fields,
-        } => {
-            let (name, fields) = (name.to_string(), fields.iter().map(|f| f.to_string()));
-            Some(quote!((#name, #capacity, &[ #( #fields ),* ])))
-        }
-        Runtime::Scalar(_) => None,
+    let arrays = model.arrays().map(|(name, capacity, fields)| {
+        let (name, fields) = (name.to_string(), fields.iter().map(|f| f.to_string()));
+        quote!((#name, #capacity, &[ #( #fields ),* ]))
     });
     let (np, nc) = (layout.np, layout.nc);
     quote! {

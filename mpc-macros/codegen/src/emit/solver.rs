@@ -481,15 +481,7 @@ fn inverse_factor(h: &[Vec<f64>]) -> Option<Vec<Vec<f64>>> {
 
 /// The name of run-time array `k` (among the arrays): its field in the params record.
 fn array_name(model: &Model, k: usize) -> syn::Ident {
-    model
-        .runtime
-        .iter()
-        .filter_map(|r| match r {
-            crate::model::Runtime::Array { name, .. } => Some(name.clone()),
-            crate::model::Runtime::Scalar(_) => None,
-        })
-        .nth(k)
-        .expect("validated array")
+    model.arrays().nth(k).expect("validated array").0.clone()
 }
 
 fn limit_expr(l: &Limit) -> Option<TokenStream> {
@@ -1205,12 +1197,8 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
     let nr = layout.reference.len();
     let track_len = np * nr;
     let array_list: Vec<(syn::Ident, usize)> = model
-        .runtime
-        .iter()
-        .filter_map(|r| match r {
-            crate::model::Runtime::Array { name, fields, .. } => Some((name.clone(), fields.len())),
-            crate::model::Runtime::Scalar(_) => None,
-        })
+        .arrays()
+        .map(|(name, _, fields)| (name.clone(), fields.len()))
         .collect();
     let narrays = array_list.len();
     let arrays_len_check = if narrays == 0 {

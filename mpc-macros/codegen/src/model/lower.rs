@@ -36,11 +36,7 @@ impl Model {
         let mut g = Graph::new();
         let states: Vec<Id> = self.states.iter().map(|_| g.input()).collect();
         let inputs: Vec<Id> = self.inputs.iter().map(|_| g.input()).collect();
-        let scalars = self
-            .runtime
-            .iter()
-            .filter(|r| matches!(r, super::Runtime::Scalar(_)))
-            .count();
+        let scalars = self.scalars().count();
         let runtime: Vec<Id> = (0..scalars).map(|_| g.input()).collect();
         let rhs = self.right_hand_side(&mut g, &states, &inputs, &runtime);
         let f = |g: &mut Graph, x: &[Id], u: &[Id]| self.right_hand_side(g, x, u, &runtime);

@@ -386,18 +386,7 @@ impl Model {
         if let Some((_, v)) = self.params.iter().find(|(n, _)| n == name) {
             return Some(Symbol::Constant(*v));
         }
-        let scalars: Vec<&Ident> = self
-            .runtime
-            .iter()
-            .filter_map(|r| {
-                if let Runtime::Scalar(n) = r {
-                    Some(n)
-                } else {
-                    None
-                }
-            })
-            .collect();
-        if let Some(k) = scalars.iter().position(|n| *n == name) {
+        if let Some(k) = self.scalars().position(|n| n == name) {
             return Some(Symbol::Runtime(k));
         }
         if let Some(k) = self.lets.iter().position(|(n, _)| n == name) {
@@ -426,9 +415,7 @@ impl Model {
     }
 
     fn is_array(&self, name: &Ident) -> bool {
-        self.runtime
-            .iter()
-            .any(|r| matches!(r, Runtime::Array { name: n, .. } if n == name))
+        self.arrays().any(|(n, _, _)| n == name)
     }
 
     fn check_expr(&self, e: &Expr, errors: &mut Errors) {
@@ -712,23 +699,13 @@ impl Model {
     fn add_penalty(&mut self, p: parse::Penalty, errors: &mut Errors) {
         let over = match &p.over {
             None => None,
-            Some((entry, array)) => {
-                let arrays: Vec<(&Ident, &Vec<Ident>)> = self
-                    .runtime
-                    .iter()
-                    .filter_map(|r| match r {
-                        Runtime::Array { name, fields, .. } => Some((name, fields)),
-                        Runtime::Scalar(_) => None,
-                    })
-                    .collect();
-                match arrays.iter().position(|(n, _)| *n == array) {
-                    Some(k) => Some((k, entry.clone(), arrays[k].1.clone())),
-                    None => {
-                        errors.push(array.span(), format!("`{array}` is not a run-time array: declare it in `runtime {{ {array}[N] {{ x, y }} }}`"));
-                        None
-                    }
+            Some((entry, array)) => match self.arrays().position(|(n, _, _)| n == array) {
+                Some(k) => Some((k, entry.clone(), self.array_fields(k).to_vec())),
+                None => {
+                    errors.push(array.span(), format!("`{array}` is not a run-time array: declare it in `runtime {{ {array}[N] {{ x, y }} }}`"));
+                    None
                 }
-            }
+            },
         };
         match (&over, &p.over) {
             (Some((_, entry, fields)), _) => self.check_in(&p.expr, Some((entry, fields)), errors),
@@ -746,16 +723,29 @@ impl Model {
         });
     }
 
+    /// The scalar run-time parameters, in declaration order (`Symbol::Runtime` numbering).
+    pub fn scalars(&self) -> impl Iterator<Item = &Ident> {
+        self.runtime.iter().filter_map(|r| match r {
+            Runtime::Scalar(n) => Some(n),
+            Runtime::Array { .. } => None,
+        })
+    }
+
+    /// The run-time arrays, in declaration order: name, capacity and field names.
+    pub fn arrays(&self) -> impl Iterator<Item = (&Ident, usize, &[Ident])> {
+        self.runtime.iter().filter_map(|r| match r {
+            Runtime::Array {
+                name,
+                capacity,
+                fields,
+            } => Some((name, *capacity, fields.as_slice())),
+            Runtime::Scalar(_) => None,
+        })
+    }
+
     /// The fields of run-time array `k` (among the arrays).
     pub fn array_fields(&self, k: usize) -> &[Ident] {
-        self.runtime
-            .iter()
-            .filter_map(|r| match r {
-                Runtime::Array { fields, .. } => Some(fields.as_slice()),
-                Runtime::Scalar(_) => None,
-            })
-            .nth(k)
-            .unwrap_or(&[])
+        self.arrays().nth(k).map_or(&[], |(_, _, f)| f)
     }
 
     fn limit(&self, op: &Operand, errors: &mut Errors) -> Option<Limit> {
