@@ -9,8 +9,11 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use crate::params::F_MAX;
-use crate::scenario::Scenario;
+use crate::scenario::{Obstacle, Scenario};
 use crate::two_layer::Run;
+
+/// Periods between the local plans drawn.
+const PLAN_EVERY: usize = 20;
 
 static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 
@@ -48,17 +51,27 @@ fn both(
     Ok(())
 }
 
+/// The robots' colours in a path figure, in the order of its runs.
+const TRACES: [RGBColor; 2] = [BLUE, MAGENTA];
+
+/// The global path, the obstacles, the local plans of the first of `runs`, and the robot's
+/// path of each (labelled).
 fn path_chart<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     scenario: &Scenario,
-    run: &Run,
+    runs: &[(&str, &Run)],
     title: &str,
 ) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
-    let xs = run.records.iter().map(|r| r.state[0]);
-    let ys = run.records.iter().map(|r| r.state[1]);
+    let run = runs[0].1;
+    let xs = runs
+        .iter()
+        .flat_map(|(_, r)| r.records.iter().map(|r| r.state[0]));
+    let ys = runs
+        .iter()
+        .flat_map(|(_, r)| r.records.iter().map(|r| r.state[1]));
     let (mut x0, mut x1) = (f64::INFINITY, f64::NEG_INFINITY);
     let (mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY);
     for (x, y) in xs.zip(ys) {
@@ -90,30 +103,53 @@ where
         .draw_series(LineSeries::new(global, BLACK.mix(0.6)))?
         .label("global path")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
+    let fill = RED.mix(0.5).filled();
     for o in &scenario.obstacles {
-        let (c, s) = (o.centre, o.size);
-        chart.draw_series(std::iter::once(Rectangle::new(
-            [
-                (c[0] - s[0] / 2.0, c[1] - s[1] / 2.0),
-                (c[0] + s[0] / 2.0, c[1] + s[1] / 2.0),
-            ],
-            RED.mix(0.5).filled(),
-        )))?;
+        match *o {
+            Obstacle::Rectangle { centre: c, size: s } => {
+                chart.draw_series(std::iter::once(Rectangle::new(
+                    [
+                        (c[0] - s[0] / 2.0, c[1] - s[1] / 2.0),
+                        (c[0] + s[0] / 2.0, c[1] + s[1] / 2.0),
+                    ],
+                    fill,
+                )))?;
+            }
+            _ => {
+                // Circles and points as polygons in data coordinates (a point as a dot).
+                let (c, r) = (o.centre(), o.circumradius().max(0.03));
+                let ring = (0..48).map(|k| {
+                    let a = std::f64::consts::TAU * k as f64 / 48.0;
+                    (c[0] + r * a.cos(), c[1] + r * a.sin())
+                });
+                chart.draw_series(std::iter::once(Polygon::new(
+                    ring.collect::<Vec<_>>(),
+                    fill,
+                )))?;
+            }
+        }
     }
-    chart
-        .draw_series(LineSeries::new(
-            run.records.iter().map(|r| (r.plan[0], r.plan[1])),
-            GREEN.mix(0.8),
-        ))?
-        .label("local plan (first point)")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], GREEN));
-    chart
-        .draw_series(LineSeries::new(
-            run.records.iter().map(|r| (r.state[0], r.state[1])),
-            BLUE,
-        ))?
-        .label("robot")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+    // The local plans, one a second (every 20th period), each as the curve handed over.
+    for (k, r) in run.records.iter().step_by(PLAN_EVERY).enumerate() {
+        let series = chart.draw_series(LineSeries::new(
+            r.local_plan.iter().map(|p| (p[0], p[1])),
+            GREEN.mix(0.8).stroke_width(2),
+        ))?;
+        if k == 0 {
+            series
+                .label("local plans (one a second)")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], GREEN));
+        }
+    }
+    for ((label, run), colour) in runs.iter().zip(TRACES) {
+        chart
+            .draw_series(LineSeries::new(
+                run.records.iter().map(|r| (r.state[0], r.state[1])),
+                colour,
+            ))?
+            .label(*label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
+    }
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.8))
@@ -170,14 +206,27 @@ pub fn run_figures(dir: &Path, scenario: &Scenario, run: &Run) -> Result<()> {
     both(
         &stem,
         (900, 500),
-        &|a| path_chart(a, scenario, run, &title),
-        &|a| path_chart(a, scenario, run, &title),
+        &|a| path_chart(a, scenario, &[("robot", run)], &title),
+        &|a| path_chart(a, scenario, &[("robot", run)], &title),
     )?;
     let stem = dir.join(format!("{}_thrust", scenario.name));
     let title = format!("thrusts, scenario {}", scenario.name);
     both(&stem, (900, 400), &|a| thrust_chart(a, run, &title), &|a| {
         thrust_chart(a, run, &title)
     })
+}
+
+/// `stem_apf.{svg,png}`: the robot's path under the re-planner and under the APF baseline
+/// through the same tracker (the paper's Fig. 8), the re-planner's local plans drawn.
+pub fn comparison_figure(dir: &Path, scenario: &Scenario, mpc: &Run, apf: &Run) -> Result<()> {
+    let title = format!("scenario {}: re-planner against APF", scenario.name);
+    let runs = [("robot, re-planner (MPC)", mpc), ("robot, APF", apf)];
+    both(
+        &dir.join(format!("{}_apf", scenario.name)),
+        (900, 500),
+        &|a| path_chart(a, scenario, &runs, &title),
+        &|a| path_chart(a, scenario, &runs, &title),
+    )
 }
 
 /// One point of the sweep: base scenario, S_obs, minimum clearance, RMS error.

@@ -5,11 +5,13 @@
 //! global paths ([`path`]), the scenarios ([`scenario`]) and the loop that runs both layers
 //! ([`two_layer`]).
 
+pub mod apf;
 pub mod controllers;
 pub mod figures;
 pub mod params;
 pub mod path;
 pub mod plant;
 pub mod scenario;
+pub mod scenario_file;
 pub mod summary;
 pub mod two_layer;

@@ -33,6 +33,11 @@ impl Path {
         )
     }
 
+    /// The vertices.
+    pub fn points(&self) -> &[[f64; 2]] {
+        &self.points
+    }
+
     /// Total length.
     pub fn length(&self) -> f64 {
         self.arc.last().copied().unwrap_or(0.0)

@@ -3,9 +3,9 @@
 
 use serde::Serialize;
 
-use crate::params::{F_MAX, R_MAX, U_MAX};
 use crate::scenario::Scenario;
 use crate::two_layer::Run;
+use crate::two_layer::at_thrust_limit;
 
 /// Median, 99th percentile and largest of a sample.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
@@ -55,7 +55,10 @@ pub struct Summary {
     pub max_thrust: f64,
     /// Periods with some thruster at its limit.
     pub periods_at_thrust_limit: usize,
-    /// Periods beyond the soft state limits (|u| > 1 m/s or |r| > 2 rad/s).
+    /// The longest stretch of consecutive periods with some thruster at its limit.
+    pub longest_at_thrust_limit: usize,
+    /// Periods beyond the scenario's soft state limits (by default |u| > 1 m/s or
+    /// |r| > 2 rad/s).
     pub soft_limit_violations: usize,
     /// Thrusts the loop changed after the tracker (0: the QP holds the limits).
     pub clamps: usize,
@@ -99,12 +102,13 @@ impl Summary {
             periods_at_thrust_limit: run
                 .records
                 .iter()
-                .filter(|r| r.thrust.iter().any(|f| f.abs() >= F_MAX - 1e-6))
+                .filter(|r| at_thrust_limit(&r.thrust))
                 .count(),
+            longest_at_thrust_limit: run.longest_at_thrust_limit(),
             soft_limit_violations: run
                 .records
                 .iter()
-                .filter(|r| r.state[3].abs() > U_MAX || r.state[4].abs() > R_MAX)
+                .filter(|r| r.state[3].abs() > scenario.u_max || r.state[4].abs() > scenario.r_max)
                 .count(),
             clamps: run.clamps,
             heading_oscillation,
@@ -118,7 +122,7 @@ impl Summary {
 
     /// The header of [`Summary::markdown_row`].
     pub fn markdown_header() -> &'static str {
-        "| scenario | S_obs | reached end | min clearance [m] | RMS / max error [m] | max thrust [N] | periods at a thrust limit | soft-limit violations | clamps | heading oscillation | re-planner time median / p99 / max [us] | tracker time median / p99 / max [us] | re-planner iterations median / max |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+        "| scenario | S_obs | reached end | min clearance [m] | RMS / max error [m] | max thrust [N] | periods at a thrust limit (longest run) | soft-limit violations | clamps | heading oscillation | re-planner time median / p99 / max [us] | tracker time median / p99 / max [us] | re-planner iterations median / max |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
     }
 
     /// One Markdown table row.
@@ -137,7 +141,7 @@ impl Summary {
             .map(|c| format!("{c:.3}"))
             .collect();
         format!(
-            "| {} | {} | {} | {} | {:.3} / {:.3} | {:.3} | {} | {} | {} | {} | {} | {} | {:.0} / {:.0} |",
+            "| {} | {} | {} | {} | {:.3} / {:.3} | {:.3} | {} ({}) | {} | {} | {} | {} | {} | {:.0} / {:.0} |",
             self.scenario,
             self.s_obs,
             if self.reached_end { "yes" } else { "no" },
@@ -146,6 +150,7 @@ impl Summary {
             self.max_error,
             self.max_thrust,
             self.periods_at_thrust_limit,
+            self.longest_at_thrust_limit,
             self.soft_limit_violations,
             self.clamps,
             self.heading_oscillation,
@@ -175,9 +180,9 @@ pub fn csv(run: &Run) -> String {
             s[4],
             r.start[0],
             r.start[1],
-            r.plan[0],
-            r.plan[1],
-            r.plan[2],
+            r.local_plan[0][0],
+            r.local_plan[0][1],
+            r.local_plan[0][2],
             r.thrust[0],
             r.thrust[1],
             r.thrust[2],

@@ -8,10 +8,10 @@ use std::time::Instant;
 use mpc_runtime::mpc::{SolveError, Status};
 
 use crate::controllers::*;
-use crate::params::{F_MAX, R_MAX, ROBOT_RADIUS, T, U_MAX};
+use crate::params::{F_MAX, ROBOT_RADIUS, T};
 use crate::path::unwrap_near;
 use crate::plant::Plant;
-use crate::scenario::Scenario;
+use crate::scenario::{Planner, Scenario};
 
 /// Degree of the hand-over fit.
 pub const FIT_DEGREE: usize = 5;
@@ -33,6 +33,11 @@ pub fn quintic_fit(values: &[f64]) -> Vec<f64> {
     (v * coefficients).iter().copied().collect()
 }
 
+/// Whether some thruster is at its limit (within 1e-6 N).
+pub fn at_thrust_limit(thrust: &[f64; 4]) -> bool {
+    thrust.iter().any(|f| f.abs() >= F_MAX - 1e-6)
+}
+
 /// One control period's record.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Record {
@@ -42,13 +47,14 @@ pub struct Record {
     pub state: [f64; 5],
     /// The start point of the local reference on the global path.
     pub start: [f64; 2],
-    /// The first point of the local plan handed to the tracker.
-    pub plan: [f64; 3],
+    /// The local plan handed to the tracker: its reference `(x, y, theta)` at stages
+    /// `1..=20`.
+    pub local_plan: [[f64; 3]; AsrTrackerRti::HORIZON],
     /// The thrusts applied [N].
     pub thrust: [f64; 4],
     /// Distance to the global path [m].
     pub path_error: f64,
-    /// Re-planner and tracker iterations (SQP; QP for the tracker).
+    /// Re-planner and tracker iterations (SQP, 0 for the APF planner; QP for the tracker).
     pub iterations: [usize; 2],
     /// Re-planner and tracker solve times [s].
     pub solve_time: [f64; 2],
@@ -56,6 +62,8 @@ pub struct Record {
     pub replanner_converged: bool,
     /// Whether the tracker's QP was solved (else it stopped at its iteration cap).
     pub tracker_converged: bool,
+    /// How far the tracker's raw QP thrusts lay outside [-3, 3] N (its `bound_projection`).
+    pub bound_projection: f64,
 }
 
 /// A whole run.
@@ -97,6 +105,20 @@ impl Run {
         ((sq / n).sqrt(), max)
     }
 
+    /// The longest stretch of consecutive periods with some thruster at its limit.
+    pub fn longest_at_thrust_limit(&self) -> usize {
+        let (mut longest, mut current) = (0, 0);
+        for r in &self.records {
+            current = if at_thrust_limit(&r.thrust) {
+                current + 1
+            } else {
+                0
+            };
+            longest = longest.max(current);
+        }
+        longest
+    }
+
     /// The largest thrust magnitude [N].
     pub fn max_thrust(&self) -> f64 {
         self.records
@@ -106,6 +128,40 @@ impl Run {
     }
 }
 
+/// What a layer was given in a period, the moves it started from, and what it returned:
+/// enough to pose the same step to the witness.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Solved<State, Reference, Params, Input, Step> {
+    /// The measured state.
+    pub state: State,
+    /// The reference window.
+    pub reference: Reference,
+    /// The run-time parameters.
+    pub params: Params,
+    /// The moves the solve started from (the previous period's).
+    pub previous_moves: [Input; 2],
+    /// What it returned.
+    pub step: Step,
+}
+
+/// The re-planner's solve of a period.
+pub type ReplannerSolve = Solved<
+    AsrReplannerState,
+    AsrReplannerReference,
+    AsrReplannerParams,
+    AsrReplannerInput,
+    AsrReplannerStep,
+>;
+
+/// The tracker's solve of a period.
+pub type TrackerSolve = Solved<
+    AsrTrackerRtiState,
+    AsrTrackerRtiReference,
+    AsrTrackerRtiParams,
+    AsrTrackerRtiInput,
+    AsrTrackerRtiStep,
+>;
+
 /// The two layers and what they carry from one period to the next.
 pub struct TwoLayer {
     replanner: Box<AsrReplanner>,
@@ -113,6 +169,10 @@ pub struct TwoLayer {
     s_start: f64,
     previous_r: f64,
     previous_thrust: [f64; 4],
+    /// The last period's re-planner solve (none with the APF planner).
+    pub last_replan: Option<ReplannerSolve>,
+    /// The last period's tracker solve.
+    pub last_track: Option<TrackerSolve>,
 }
 
 impl TwoLayer {
@@ -124,7 +184,14 @@ impl TwoLayer {
             s_start: 0.0,
             previous_r: 0.0,
             previous_thrust: [0.0; 4],
+            last_replan: None,
+            last_track: None,
         }
+    }
+
+    /// The tracker (its last QP: [`AsrTrackerRti::qp`]).
+    pub fn tracker(&self) -> &AsrTrackerRti {
+        &self.tracker
     }
 
     /// The start point's arc length (Fig. 4): the crossing of the path with the lines
@@ -148,10 +215,14 @@ impl TwoLayer {
         self.s_start
     }
 
-    /// One period: re-plan, hand over, track. Returns the thrusts and the record's parts.
-    pub fn step(&mut self, scenario: &Scenario, state: &[f64; 5]) -> Result<Record, SolveError> {
-        let p = [state[0], state[1]];
-        let s0 = self.start_point(scenario, p);
+    /// The re-planner's moves from `state`, rolled out over the tracker's horizon, with its
+    /// SQP iterations and whether it converged.
+    fn replan(
+        &mut self,
+        scenario: &Scenario,
+        state: &[f64; 5],
+        s0: f64,
+    ) -> Result<(Vec<[f64; 3]>, usize, bool), SolveError> {
         // The re-planner's reference: the path from the start point at the surge speed.
         let track = std::array::from_fn(|k| {
             let s = s0 + scenario.speed * T * (k + 1) as f64;
@@ -169,9 +240,10 @@ impl TwoLayer {
             ..Default::default()
         };
         for o in &scenario.obstacles {
+            let [ox, oy] = o.centre();
             let entry = AsrReplannerObstaclesEntry {
-                ox: o.centre[0],
-                oy: o.centre[1],
+                ox,
+                oy,
                 radius: o.circumradius(),
             };
             params
@@ -184,53 +256,92 @@ impl TwoLayer {
             y: state[1],
             theta: state[2],
         };
-        let clock = Instant::now();
+        let previous_moves = self.replanner.moves();
         let plan = self.replanner.solve(&pose, &reference, &params)?;
-        let replan_time = clock.elapsed().as_secs_f64();
+        self.last_replan = Some(Solved {
+            state: pose,
+            reference,
+            params,
+            previous_moves,
+            step: plan,
+        });
         self.previous_r = plan.input.r;
-        // Hand-over: the re-planned moves rolled out over the tracker's horizon, fitted.
-        let steps = AsrTrackerRti::HORIZON;
         let mut rollout = vec![[state[0], state[1], state[2]]];
-        for k in 0..steps {
+        for k in 0..AsrTrackerRti::HORIZON {
             let m = plan.moves[k.min(AsrReplanner::MOVES - 1)].r;
-            let x = rollout[k];
             rollout.push(AsrReplanner::step(
-                &x,
+                &rollout[k],
                 &[m],
                 &[scenario.speed, scenario.s_obs],
             ));
         }
+        Ok((rollout, plan.iterations, plan.status == Status::Converged))
+    }
+
+    /// One period: plan locally (the re-planner, or the APF baseline), hand over, track.
+    pub fn step(&mut self, scenario: &Scenario, state: &[f64; 5]) -> Result<Record, SolveError> {
+        let p = [state[0], state[1]];
+        let s0 = self.start_point(scenario, p);
+        let clock = Instant::now();
+        self.last_replan = None;
+        let (rollout, replanner_iterations, replanner_converged) = match &scenario.planner {
+            Planner::Mpc => self.replan(scenario, state, s0)?,
+            Planner::Apf(apf) => (
+                apf.rollout(
+                    scenario,
+                    s0,
+                    [state[0], state[1], state[2]],
+                    AsrTrackerRti::HORIZON,
+                    T,
+                ),
+                0,
+                true,
+            ),
+        };
+        let replan_time = clock.elapsed().as_secs_f64();
+        // Hand-over: the local plan over the tracker's horizon, fitted.
         let fitted: Vec<Vec<f64>> = (0..3)
             .map(|i| quintic_fit(&rollout.iter().map(|x| x[i]).collect::<Vec<_>>()))
             .collect();
+        let local_plan: [[f64; 3]; AsrTrackerRti::HORIZON] =
+            std::array::from_fn(|k| [fitted[0][k + 1], fitted[1][k + 1], fitted[2][k + 1]]);
         let tracker_reference = AsrTrackerRtiReference {
-            track: std::array::from_fn(|k| [fitted[0][k + 1], fitted[1][k + 1], fitted[2][k + 1]]),
+            track: local_plan,
             input: Default::default(),
             previous_input: AsrTrackerRtiInput::from_array(self.previous_thrust),
         };
+        let tracker_state = AsrTrackerRtiState::from_array(*state);
+        let tracker_params = AsrTrackerRtiParams {
+            u_max: scenario.u_max,
+            r_max: scenario.r_max,
+        };
+        let previous_moves = self.tracker.moves();
         let clock = Instant::now();
-        let step = self.tracker.solve(
-            &AsrTrackerRtiState::from_array(*state),
-            &tracker_reference,
-            &AsrTrackerRtiParams {
-                u_max: U_MAX,
-                r_max: R_MAX,
-            },
-        )?;
+        let step = self
+            .tracker
+            .solve(&tracker_state, &tracker_reference, &tracker_params)?;
         let track_time = clock.elapsed().as_secs_f64();
+        self.last_track = Some(Solved {
+            state: tracker_state,
+            reference: tracker_reference,
+            params: tracker_params,
+            previous_moves,
+            step,
+        });
         let thrust = step.input.to_array();
         self.previous_thrust = thrust;
         Ok(Record {
             time: 0.0,
             state: *state,
             start: scenario.path.point(s0),
-            plan: tracker_reference.track[0],
+            local_plan,
             thrust,
             path_error: scenario.path.closest(p).0,
-            iterations: [plan.iterations, step.qp_iterations],
+            iterations: [replanner_iterations, step.qp_iterations],
             solve_time: [replan_time, track_time],
-            replanner_converged: plan.status == Status::Converged,
+            replanner_converged,
             tracker_converged: step.status == Status::Converged,
+            bound_projection: step.bound_projection,
         })
     }
 }
@@ -243,13 +354,21 @@ impl Default for TwoLayer {
 
 /// Runs `scenario` until the robot reaches the path's end or the scenario's duration.
 pub fn run(scenario: &Scenario) -> Result<Run, SolveError> {
+    run_with(scenario, &mut |_, _| {})
+}
+
+/// [`run`], showing `on_period` each period's index and the layers as it ends (for a
+/// progress bar, or to check each period's solves).
+pub fn run_with(
+    scenario: &Scenario,
+    on_period: &mut dyn FnMut(usize, &TwoLayer),
+) -> Result<Run, SolveError> {
     let mut layers = TwoLayer::new();
     let mut plant = Plant::new(scenario.start);
     let mut records = Vec::new();
     let mut clamps = 0;
     let mut reached_end = false;
-    let periods = (scenario.duration / T).ceil() as usize;
-    for k in 0..periods {
+    for k in 0..periods(scenario) {
         let mut record = layers.step(scenario, &plant.state)?;
         record.time = k as f64 * T;
         // The tracker's QP holds the thrust limits: nothing here clamps (counted, to prove it).
@@ -257,6 +376,7 @@ pub fn run(scenario: &Scenario) -> Result<Run, SolveError> {
         clamps += usize::from(applied != record.thrust);
         plant.advance(&applied, T);
         records.push(record);
+        on_period(k, &layers);
         // The end: the path's last point within reach (the body's radius twice over).
         let end = scenario.path.end();
         let to_end = ((plant.state[0] - end[0]).powi(2) + (plant.state[1] - end[1]).powi(2)).sqrt();
@@ -270,4 +390,9 @@ pub fn run(scenario: &Scenario) -> Result<Run, SolveError> {
         reached_end,
         clamps,
     })
+}
+
+/// The most periods a run of `scenario` takes.
+pub fn periods(scenario: &Scenario) -> usize {
+    (scenario.duration / T).ceil() as usize
 }

@@ -189,6 +189,10 @@ pub struct AsrReplannerStep<T = f64> {
     pub status: ::mpc_runtime::mpc::Status,
     /// The largest violation of an increment row (0 when converged).
     pub max_row_violation: T,
+    /// How far the QP's moves lay outside the hard input bounds before they were
+    /// put onto them (at most the QP's tolerance): the raw solver output's
+    /// violation, since nothing else moves the inputs.
+    pub bound_projection: T,
     /// Arithmetic operations of this solve: the generated part counted exactly,
     /// the QP solver's part estimated from its iterations.
     pub operations: usize,
@@ -2469,12 +2473,17 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
                 return Err(SolveError::ModelNonFinite);
             }
         }
+        let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
         for j in 0..2usize {
             for i in 0..1usize {
                 let v = j * 1usize + i;
                 self.moves[j][i] = ::mpc_runtime::Real::min(
                     ::mpc_runtime::Real::max(self.ubar[v], self.qp.lb[v]),
                     self.qp.ub[v],
+                );
+                bound_projection = ::mpc_runtime::Real::max(
+                    bound_projection,
+                    ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
                 );
             }
         }
@@ -2509,6 +2518,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
             step_length,
             status,
             max_row_violation,
+            bound_projection,
             operations: iterations * AsrReplanner::GENERATED_OPERATIONS
                 + ::mpc_runtime::qp::operations(2usize, 0usize, qp_iterations, false),
         })

@@ -145,6 +145,10 @@ pub struct DoubleIntegratorStep<T = f64> {
     pub status: ::mpc_runtime::mpc::Status,
     /// The largest violation of an increment row (0 when converged).
     pub max_row_violation: T,
+    /// How far the QP's moves lay outside the hard input bounds before they were
+    /// put onto them (at most the QP's tolerance): the raw solver output's
+    /// violation, since nothing else moves the inputs.
+    pub bound_projection: T,
     /// Arithmetic operations of this solve: the generated part counted exactly,
     /// the QP solver's part estimated from its iterations.
     pub operations: usize,
@@ -1548,12 +1552,17 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
                 return Err(SolveError::ModelNonFinite);
             }
         }
+        let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
         for j in 0..4usize {
             for i in 0..1usize {
                 let v = j * 1usize + i;
                 self.moves[j][i] = ::mpc_runtime::Real::min(
                     ::mpc_runtime::Real::max(self.ubar[v], self.qp.lb[v]),
                     self.qp.ub[v],
+                );
+                bound_projection = ::mpc_runtime::Real::max(
+                    bound_projection,
+                    ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
                 );
             }
         }
@@ -1588,6 +1597,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
             step_length,
             status,
             max_row_violation,
+            bound_projection,
             operations: iterations * DoubleIntegrator::GENERATED_OPERATIONS
                 + ::mpc_runtime::qp::operations(4usize, 0usize, qp_iterations, true),
         })

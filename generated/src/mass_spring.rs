@@ -152,6 +152,10 @@ pub struct MassSpringStep<T = f64> {
     pub status: ::mpc_runtime::mpc::Status,
     /// The largest violation of an increment row (0 when converged).
     pub max_row_violation: T,
+    /// How far the QP's moves lay outside the hard input bounds before they were
+    /// put onto them (at most the QP's tolerance): the raw solver output's
+    /// violation, since nothing else moves the inputs.
+    pub bound_projection: T,
     /// Arithmetic operations of this solve: the generated part counted exactly,
     /// the QP solver's part estimated from its iterations.
     pub operations: usize,
@@ -3605,12 +3609,17 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
                 return Err(SolveError::ModelNonFinite);
             }
         }
+        let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
         for j in 0..3usize {
             for i in 0..1usize {
                 let v = j * 1usize + i;
                 self.moves[j][i] = ::mpc_runtime::Real::min(
                     ::mpc_runtime::Real::max(self.ubar[v], self.qp.lb[v]),
                     self.qp.ub[v],
+                );
+                bound_projection = ::mpc_runtime::Real::max(
+                    bound_projection,
+                    ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
                 );
             }
         }
@@ -3645,6 +3654,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
             step_length,
             status,
             max_row_violation,
+            bound_projection,
             operations: iterations * MassSpring::GENERATED_OPERATIONS
                 + ::mpc_runtime::qp::operations(48usize, 45usize, qp_iterations, true),
         })

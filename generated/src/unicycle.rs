@@ -152,6 +152,10 @@ pub struct UnicycleStep<T = f64> {
     pub status: ::mpc_runtime::mpc::Status,
     /// The largest violation of an increment row (0 when converged).
     pub max_row_violation: T,
+    /// How far the QP's moves lay outside the hard input bounds before they were
+    /// put onto them (at most the QP's tolerance): the raw solver output's
+    /// violation, since nothing else moves the inputs.
+    pub bound_projection: T,
     /// Arithmetic operations of this solve: the generated part counted exactly,
     /// the QP solver's part estimated from its iterations.
     pub operations: usize,
@@ -3668,12 +3672,17 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
                 return Err(SolveError::ModelNonFinite);
             }
         }
+        let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
         for j in 0..3usize {
             for i in 0..2usize {
                 let v = j * 2usize + i;
                 self.moves[j][i] = ::mpc_runtime::Real::min(
                     ::mpc_runtime::Real::max(self.ubar[v], self.qp.lb[v]),
                     self.qp.ub[v],
+                );
+                bound_projection = ::mpc_runtime::Real::max(
+                    bound_projection,
+                    ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
                 );
             }
         }
@@ -3708,6 +3717,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
             step_length,
             status,
             max_row_violation,
+            bound_projection,
             operations: iterations * Unicycle::GENERATED_OPERATIONS
                 + ::mpc_runtime::qp::operations(6usize, 0usize, qp_iterations, false),
         })
@@ -3938,6 +3948,10 @@ pub struct UnicycleLoopedStep<T = f64> {
     pub status: ::mpc_runtime::mpc::Status,
     /// The largest violation of an increment row (0 when converged).
     pub max_row_violation: T,
+    /// How far the QP's moves lay outside the hard input bounds before they were
+    /// put onto them (at most the QP's tolerance): the raw solver output's
+    /// violation, since nothing else moves the inputs.
+    pub bound_projection: T,
     /// Arithmetic operations of this solve: the generated part counted exactly,
     /// the QP solver's part estimated from its iterations.
     pub operations: usize,
@@ -5634,12 +5648,17 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
                 return Err(SolveError::ModelNonFinite);
             }
         }
+        let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
         for j in 0..3usize {
             for i in 0..2usize {
                 let v = j * 2usize + i;
                 self.moves[j][i] = ::mpc_runtime::Real::min(
                     ::mpc_runtime::Real::max(self.ubar[v], self.qp.lb[v]),
                     self.qp.ub[v],
+                );
+                bound_projection = ::mpc_runtime::Real::max(
+                    bound_projection,
+                    ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
                 );
             }
         }
@@ -5674,6 +5693,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
             step_length,
             status,
             max_row_violation,
+            bound_projection,
             operations: iterations * UnicycleLooped::GENERATED_OPERATIONS
                 + ::mpc_runtime::qp::operations(6usize, 0usize, qp_iterations, false),
         })

@@ -325,6 +325,11 @@ impl<T: Copy + Default, const N: usize> Slots<T, N> {
     /// The capacity.
     pub const CAPACITY: usize = N;
 
+    /// How many entries fit ([`Slots::CAPACITY`], read off a value).
+    pub fn capacity(&self) -> usize {
+        N
+    }
+
     /// The first `min(len, N)` entries of `items` in use.
     pub fn from_slice(items: &[T]) -> Self {
         let mut s = Self::default();

@@ -7,7 +7,7 @@ use asr_models::plant::{Plant, derivative};
 use proptest::prelude::*;
 
 use crate::config;
-use crate::controllers::{Case, agree, in_box};
+use crate::controllers::{Case, agree, in_box, relative_gap};
 use crate::nonlinear::sqp_agree;
 
 proptest! {
@@ -234,13 +234,14 @@ fn summary_metrics_count_what_they_say() {
         time: 0.0,
         state: [x, 10.0, 0.0, u, r],
         start: [x, 10.0],
-        plan: [x, 10.0, 0.0],
+        local_plan: [[x, 10.0, 0.0]; 20],
         thrust: [f, 0.0, 0.0, 0.0],
         path_error: 0.1,
         iterations: [3, 5],
         solve_time: [1e-5, 2e-4],
         replanner_converged: true,
         tracker_converged: true,
+        bound_projection: 0.0,
     };
     let run = Run {
         records: vec![
@@ -303,4 +304,122 @@ fn figures_render_in_svg_and_png() {
     let svg = std::fs::read_to_string(dir.join("A_path.svg")).unwrap();
     assert!(svg.contains("scenario A"), "the title is drawn as text");
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The witness's view of a layer's solve in the loop: its arguments and starting moves.
+fn case_of(
+    state: &[f64],
+    track: &[[f64; 3]],
+    input_reference: &[f64],
+    previous_input: &[f64],
+    params: &[f64],
+    previous_moves: Vec<Vec<f64>>,
+    arrays: Vec<Vec<Vec<f64>>>,
+) -> Case {
+    Case {
+        state: state.to_vec(),
+        track: track.iter().map(|r| r.to_vec()).collect(),
+        input_reference: input_reference.to_vec(),
+        previous_input: previous_input.to_vec(),
+        params: params.to_vec(),
+        previous_moves,
+        arrays,
+    }
+}
+
+/// Scenario A, period by period: every re-planner solve converges and passes the witness's
+/// KKT check (1e-8); every tracker QP is the witness's QP at the same linearisation point
+/// (1e-9) and its answer the witness's solution (1e-6); the raw QP thrusts lie within
+/// [-3, 3] N to 1e-9.
+#[test]
+fn scenario_a_solves_are_the_witness_solves() {
+    use asr_models::scenario::Scenario;
+    use asr_models::two_layer::run_with;
+    use mpc_runtime::mpc::Status;
+    use mpc_runtime::reference::mpc::{condensed, kkt_residual, shifted, solve as witness};
+    use mpc_runtime::reference::qp::ReferenceStatus;
+
+    let (mut periods, mut worst_kkt, mut worst_qp, mut worst_z) = (0, 0.0f64, 0.0f64, 0.0f64);
+    let mut worst_projection = 0.0f64;
+    let result = run_with(&Scenario::a(), &mut |k, layers| {
+        let r = layers.last_replan.as_ref().expect("the re-planner ran");
+        let obstacles = r
+            .params
+            .obstacles
+            .as_slice()
+            .iter()
+            .map(|o| o.to_array().to_vec());
+        let case = case_of(
+            &r.state.to_array(),
+            &r.reference.track,
+            &r.reference.input.to_array(),
+            &r.reference.previous_input.to_array(),
+            &r.params.scalars(),
+            r.previous_moves
+                .iter()
+                .map(|m| m.to_array().to_vec())
+                .collect(),
+            vec![obstacles.collect()],
+        );
+        assert_eq!(r.step.status, Status::Converged, "period {k}: re-planner");
+        let moves: Vec<Vec<f64>> = r.step.moves.iter().map(|m| m.to_array().to_vec()).collect();
+        let kkt = kkt_residual::<AsrReplanner>(&case.data(), &moves);
+        assert!(kkt <= 1e-8, "period {k}: witness KKT residual {kkt:e}");
+        worst_kkt = worst_kkt.max(kkt);
+
+        let t = layers.last_track.as_ref().expect("the tracker ran");
+        let case = case_of(
+            &t.state.to_array(),
+            &t.reference.track,
+            &t.reference.input.to_array(),
+            &t.reference.previous_input.to_array(),
+            &t.params.scalars(),
+            t.previous_moves
+                .iter()
+                .map(|m| m.to_array().to_vec())
+                .collect(),
+            vec![],
+        );
+        let data = case.data();
+        let view = condensed::<AsrTrackerRti>(&data, &shifted(&data));
+        let qp = layers.tracker().qp();
+        let flat = |m: &Vec<Vec<f64>>| m.iter().flatten().copied().collect::<Vec<f64>>();
+        let gap = relative_gap(qp.h.as_flattened(), &flat(&view.h))
+            .max(relative_gap(&qp.g, &view.g))
+            .max(relative_gap(qp.a.as_flattened(), &flat(&view.a)));
+        assert!(
+            gap <= 1e-9,
+            "period {k}: QP differs from the witness's by {gap:e}"
+        );
+        worst_qp = worst_qp.max(gap);
+        let w = witness::<AsrTrackerRti>(&data);
+        assert_eq!(w.status, ReferenceStatus::Solved, "period {k}: witness");
+        let z: Vec<f64> = t
+            .step
+            .moves
+            .iter()
+            .flat_map(|m| m.to_array())
+            .chain(t.step.slacks)
+            .collect();
+        let scale = w.z.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+        let zgap = z
+            .iter()
+            .zip(&w.z)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()))
+            / scale;
+        assert!(zgap <= 1e-6, "period {k}: solution gap {zgap:e}");
+        worst_z = worst_z.max(zgap);
+        assert!(
+            t.step.bound_projection <= 1e-9,
+            "period {k}: raw thrust outside by {:e}",
+            t.step.bound_projection
+        );
+        worst_projection = worst_projection.max(t.step.bound_projection);
+        periods += 1;
+    })
+    .expect("the loop runs");
+    assert!(result.reached_end && periods == result.records.len());
+    eprintln!(
+        "scenario A: {periods} periods; re-planner worst witness KKT {worst_kkt:.1e}; tracker QP worst gap {worst_qp:.1e}, solution worst gap {worst_z:.1e}, raw thrust worst outside {worst_projection:.1e} N"
+    );
 }

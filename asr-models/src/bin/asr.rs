@@ -1,19 +1,24 @@
 //! `asr`: runs the ASR's scenarios through the two-layer controller and writes, per run, a
 //! CSV of every period and its figures (path with obstacles and local plans, thrusts with
-//! their limits; SVG and PNG), and for all runs a summary (JSON and a Markdown table) and,
-//! for a sweep, the S_obs figure.
+//! their limits; SVG and PNG), and for all runs a summary (JSON and a Markdown table), the
+//! APF comparisons and, for a sweep, the S_obs figure.
 //!
-//! `asr run A`, `asr all` (A and B), `asr sweep` (scenario C: S_obs 10, 25, 50, 100, 200 on
-//! A and B); `--out DIR` (default `results`).
+//! `asr run A` (or `B`, `fast`, `far`, or a scenario file `path.toml`; `--apf` for the APF
+//! baseline), `asr all` (A, B, the fast and far-off runs, A and B with APF, and the sweep),
+//! `asr sweep` (scenario C: S_obs 10, 25, 50, 100, 200 on A and B); `--out DIR` (default
+//! `results`).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use asr_models::figures::{run_figures, sweep_figure};
-use asr_models::scenario::Scenario;
+use asr_models::apf::Apf;
+use asr_models::figures::{comparison_figure, run_figures, sweep_figure};
+use asr_models::scenario::{Planner, Scenario};
+use asr_models::scenario_file;
 use asr_models::summary::{Summary, csv};
-use asr_models::two_layer::run;
+use asr_models::two_layer::{Run, periods, run_with};
 use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Parser)]
 #[command(about = "Runs the amphibious spherical robot's scenarios through the two-layer MPC")]
@@ -27,23 +32,18 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// One scenario: `A` or `B`.
+    /// One scenario: `A`, `B`, `fast`, `far`, or a scenario file (`.toml`).
     Run {
-        /// The scenario's name.
+        /// The scenario's name or file.
         scenario: String,
+        /// Plan locally with the APF baseline instead of the re-planner.
+        #[arg(long)]
+        apf: bool,
     },
-    /// Scenarios A and B at the default S_obs, and the S_obs sweep.
+    /// A, B, the fast and far-off runs, A and B with the APF baseline, and the S_obs sweep.
     All,
     /// The S_obs sweep (scenario C) on A and B.
     Sweep,
-}
-
-fn scenario(name: &str) -> Option<Scenario> {
-    match name.to_ascii_uppercase().as_str() {
-        "A" => Some(Scenario::a()),
-        "B" => Some(Scenario::b()),
-        _ => None,
-    }
 }
 
 fn sweep() -> Vec<Scenario> {
@@ -59,53 +59,99 @@ fn sweep() -> Vec<Scenario> {
         .collect()
 }
 
-fn main() -> ExitCode {
-    let cli = Cli::parse();
-    let scenarios = match &cli.command {
-        Command::Run { scenario: name } => match scenario(name) {
-            Some(s) => vec![s],
-            None => {
-                eprintln!("unknown scenario `{name}`: use A or B");
-                return ExitCode::FAILURE;
-            }
-        },
+/// `scenario` planned by the APF baseline, named `<name>-apf`.
+fn with_apf(scenario: Scenario) -> Scenario {
+    Scenario {
+        name: format!("{}-apf", scenario.name),
+        planner: Planner::Apf(Apf::default()),
+        ..scenario
+    }
+}
+
+/// The scenarios a command runs.
+fn scenarios(command: &Command) -> Result<Vec<Scenario>, String> {
+    Ok(match command {
+        Command::Run { scenario, apf } => {
+            let s = match Scenario::named(scenario) {
+                Some(s) => s,
+                None if scenario.ends_with(".toml") => {
+                    scenario_file::read(std::path::Path::new(scenario))
+                        .map_err(|e| e.to_string())?
+                }
+                None => {
+                    return Err(format!(
+                        "unknown scenario `{scenario}`: use A, B, fast, far or a .toml file"
+                    ));
+                }
+            };
+            vec![if *apf { with_apf(s) } else { s }]
+        }
         Command::All => {
-            let mut v = vec![Scenario::a(), Scenario::b()];
+            let mut v = vec![
+                Scenario::a(),
+                Scenario::b(),
+                Scenario::fast(),
+                Scenario::far_off(),
+                with_apf(Scenario::a()),
+                with_apf(Scenario::b()),
+            ];
             v.extend(sweep());
             v
         }
         Command::Sweep => sweep(),
-    };
-    if let Err(e) = std::fs::create_dir_all(&cli.out) {
-        eprintln!("{}: {e}", cli.out.display());
-        return ExitCode::FAILURE;
+    })
+}
+
+/// Runs `scenario` with a progress bar over its periods.
+fn run_with_progress(scenario: &Scenario, k: usize, of: usize) -> Result<Run, String> {
+    let bar = ProgressBar::new(periods(scenario) as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} periods ({elapsed})")
+            .expect("a valid template")
+            .progress_chars("=> "),
+    );
+    bar.set_message(format!("[{k}/{of}] {}", scenario.name));
+    let result = run_with(scenario, &mut |p, _| bar.set_position(p as u64 + 1));
+    bar.finish();
+    result.map_err(|e| format!("scenario {}: {e}", scenario.name))
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(markdown) => {
+            print!("{markdown}");
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("{e}");
+            ExitCode::FAILURE
+        }
     }
+}
+
+fn run(cli: Cli) -> Result<String, String> {
+    let scenarios = scenarios(&cli.command)?;
+    let out = &cli.out;
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let mut summaries = Vec::new();
+    let mut runs = Vec::new();
     for (k, s) in scenarios.iter().enumerate() {
-        eprintln!(
-            "[{}/{}] scenario {} (S_obs {})",
-            k + 1,
-            scenarios.len(),
-            s.name,
-            s.s_obs
-        );
-        let result = match run(s) {
-            Ok(r) => r,
-            Err(e) => {
-                eprintln!("scenario {}: {e}", s.name);
-                return ExitCode::FAILURE;
-            }
-        };
-        let path = cli.out.join(format!("{}.csv", s.name));
-        if let Err(e) = std::fs::write(&path, csv(&result)) {
-            eprintln!("{}: {e}", path.display());
-            return ExitCode::FAILURE;
-        }
-        if let Err(e) = run_figures(&cli.out, s, &result) {
-            eprintln!("figures of {}: {e}", s.name);
-            return ExitCode::FAILURE;
-        }
+        let result = run_with_progress(s, k + 1, scenarios.len())?;
+        let path = out.join(format!("{}.csv", s.name));
+        std::fs::write(&path, csv(&result)).map_err(|e| format!("{}: {e}", path.display()))?;
+        run_figures(out, s, &result).map_err(|e| format!("figures of {}: {e}", s.name))?;
         summaries.push(Summary::new(s, &result));
+        runs.push(result);
+    }
+    // The APF comparisons: a run `<name>-apf` beside a run `<name>`.
+    for (s, apf) in scenarios.iter().zip(&runs) {
+        let Some(base) = s.name.strip_suffix("-apf") else {
+            continue;
+        };
+        if let Some(k) = scenarios.iter().position(|m| m.name == base) {
+            comparison_figure(out, &scenarios[k], &runs[k], apf)
+                .map_err(|e| format!("comparison figure of {base}: {e}"))?;
+        }
     }
     // The sweep's figure: runs named `C<base>-<S_obs>`.
     let rows: Vec<(String, f64, f64, f64)> = summaries
@@ -120,11 +166,8 @@ fn main() -> ExitCode {
             Some((base, s.s_obs, clearance, s.rms_error))
         })
         .collect();
-    if !rows.is_empty()
-        && let Err(e) = sweep_figure(&cli.out, &rows)
-    {
-        eprintln!("sweep figure: {e}");
-        return ExitCode::FAILURE;
+    if !rows.is_empty() {
+        sweep_figure(out, &rows).map_err(|e| format!("sweep figure: {e}"))?;
     }
     let mut markdown = format!("{}\n", Summary::markdown_header());
     for s in &summaries {
@@ -133,11 +176,7 @@ fn main() -> ExitCode {
     }
     let json = serde_json::to_string_pretty(&summaries).expect("summaries serialise");
     for (name, text) in [("summary.json", json), ("summary.md", markdown.clone())] {
-        if let Err(e) = std::fs::write(cli.out.join(name), text) {
-            eprintln!("{name}: {e}");
-            return ExitCode::FAILURE;
-        }
+        std::fs::write(out.join(name), text).map_err(|e| format!("{name}: {e}"))?;
     }
-    print!("{markdown}");
-    ExitCode::SUCCESS
+    Ok(markdown)
 }

@@ -5,9 +5,11 @@
 //! [`symbolic`] (expression graph, derivatives, simplification, common subexpressions) ->
 //! [`condense`] (the stacked prediction and the condensed QP, as graph nodes) -> [`emit`]
 //! (Rust code: records, model functions, the problem description, the controller).
+//! [`formula`] reads run-time formulas in the same language.
 
 pub mod condense;
 pub mod emit;
+pub mod formula;
 pub mod model;
 pub mod parse;
 pub mod symbolic;

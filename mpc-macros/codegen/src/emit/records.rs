@@ -235,6 +235,10 @@ pub fn records(model: &Model, layout: &Layout) -> TokenStream {
             pub status: ::mpc_runtime::mpc::Status,
             /// The largest violation of an increment row (0 when converged).
             pub max_row_violation: T,
+            /// How far the QP's moves lay outside the hard input bounds before they were
+            /// put onto them (at most the QP's tolerance): the raw solver output's
+            /// violation, since nothing else moves the inputs.
+            pub bound_projection: T,
             /// Arithmetic operations of this solve: the generated part counted exactly,
             /// the QP solver's part estimated from its iterations.
             pub operations: usize,

@@ -1155,10 +1155,12 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 }
                 // Onto the hard bounds, which the QP holds to its tolerance: so that every
                 // input is within them exactly.
+                let mut bound_projection = #zero;
                 for j in 0..#nc {
                     for i in 0..#nu {
                         let v = j * #nu + i;
                         self.moves[j][i] = #real::min(#real::max(self.ubar[v], self.qp.lb[v]), self.qp.ub[v]);
+                        bound_projection = #real::max(bound_projection, #real::abs(self.moves[j][i] - self.ubar[v]));
                     }
                 }
                 let x0 = state.to_array();
@@ -1188,6 +1190,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                     step_length,
                     status,
                     max_row_violation,
+                    bound_projection,
                     operations: iterations * #name::GENERATED_OPERATIONS
                         + #rt::qp::operations(#n, #m, qp_iterations, #factored),
                 })

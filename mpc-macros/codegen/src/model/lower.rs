@@ -139,8 +139,12 @@ struct Env<'a> {
 impl Env<'_> {
     /// The node of a validated expression.
     fn lower(&self, g: &mut Graph, e: &Expr) -> Id {
+        lower_expr(g, e, &|g, e| self.leaf(g, e))
+    }
+
+    /// The node a validated name or field stands for.
+    fn leaf(&self, g: &mut Graph, e: &Expr) -> Id {
         match e {
-            Expr::Number(x, _) => g.constant(*x),
             Expr::Field(_, field) => {
                 let (_, names, ids) = self.entry.expect("validated field");
                 let k = names
@@ -157,48 +161,59 @@ impl Env<'_> {
                 Symbol::Let(k) => self.lets[k],
                 Symbol::Output(_) => unreachable!("outputs are rejected in expressions"),
             },
-            Expr::Neg(a, _) => {
-                let a = self.lower(g, a);
-                g.neg(a)
-            }
-            Expr::Binary(op, a, b, _) => {
-                let (a, b) = (self.lower(g, a), self.lower(g, b));
-                let op = match op {
-                    BinOp::Add => Binary::Add,
-                    BinOp::Sub => Binary::Sub,
-                    BinOp::Mul => Binary::Mul,
-                    BinOp::Div => Binary::Div,
-                };
-                g.binary(op, a, b)
-            }
-            Expr::Pow(a, n, _) => {
-                let a = self.lower(g, a);
-                g.powi(a, *n)
-            }
-            Expr::Call(f, args) => {
-                let args: Vec<Id> = args.iter().map(|a| self.lower(g, a)).collect();
-                let unary = |op| (op, args[0]);
-                let (op, a) = match f.to_string().as_str() {
-                    "sqrt" => unary(Unary::Sqrt),
-                    "exp" => unary(Unary::Exp),
-                    "ln" => unary(Unary::Ln),
-                    "sin" => unary(Unary::Sin),
-                    "cos" => unary(Unary::Cos),
-                    "tan" => unary(Unary::Tan),
-                    "tanh" => unary(Unary::Tanh),
-                    "abs" => unary(Unary::Abs),
-                    two => {
-                        let op = match two {
-                            "atan2" => Binary::Atan2,
-                            "min" => Binary::Min,
-                            "max" => Binary::Max,
-                            other => unreachable!("validated function {other}"),
-                        };
-                        return g.binary(op, args[0], args[1]);
-                    }
-                };
-                g.unary(op, a)
-            }
+            _ => unreachable!("only names and fields are leaves"),
+        }
+    }
+}
+
+/// The node of a validated expression whose names and fields `leaf` gives: the one lowering
+/// of the operators and functions, for the model and for run-time [`crate::formula`]s.
+pub(crate) fn lower_expr(g: &mut Graph, e: &Expr, leaf: &dyn Fn(&mut Graph, &Expr) -> Id) -> Id {
+    let lower = |g: &mut Graph, e: &Expr| lower_expr(g, e, leaf);
+    match e {
+        Expr::Number(x, _) => g.constant(*x),
+        Expr::Name(_) | Expr::Field(..) => leaf(g, e),
+        Expr::Neg(a, _) => {
+            let a = lower(g, a);
+            g.neg(a)
+        }
+        Expr::Binary(op, a, b, _) => {
+            let (a, b) = (lower(g, a), lower(g, b));
+            let op = match op {
+                BinOp::Add => Binary::Add,
+                BinOp::Sub => Binary::Sub,
+                BinOp::Mul => Binary::Mul,
+                BinOp::Div => Binary::Div,
+            };
+            g.binary(op, a, b)
+        }
+        Expr::Pow(a, n, _) => {
+            let a = lower(g, a);
+            g.powi(a, *n)
+        }
+        Expr::Call(f, args) => {
+            let args: Vec<Id> = args.iter().map(|a| lower(g, a)).collect();
+            let unary = |op| (op, args[0]);
+            let (op, a) = match f.to_string().as_str() {
+                "sqrt" => unary(Unary::Sqrt),
+                "exp" => unary(Unary::Exp),
+                "ln" => unary(Unary::Ln),
+                "sin" => unary(Unary::Sin),
+                "cos" => unary(Unary::Cos),
+                "tan" => unary(Unary::Tan),
+                "tanh" => unary(Unary::Tanh),
+                "abs" => unary(Unary::Abs),
+                two => {
+                    let op = match two {
+                        "atan2" => Binary::Atan2,
+                        "min" => Binary::Min,
+                        "max" => Binary::Max,
+                        other => unreachable!("validated function {other}"),
+                    };
+                    return g.binary(op, args[0], args[1]);
+                }
+            };
+            g.unary(op, a)
         }
     }
 }

@@ -5,6 +5,7 @@
 mod lower;
 
 pub use lower::Lowered;
+pub(crate) use lower::lower_expr;
 
 use proc_macro2::Span;
 use syn::{Attribute, Ident, Visibility};
@@ -27,6 +28,25 @@ pub const FUNCTIONS: [(&str, usize); 11] = [
     ("min", 2),
     ("max", 2),
 ];
+
+/// A call of `f` with `arguments` arguments: a known function with its number of arguments,
+/// or the message saying what is wrong.
+pub(crate) fn check_call(f: &Ident, arguments: usize) -> Result<(), String> {
+    match FUNCTIONS.iter().find(|(name, _)| f == name) {
+        None => {
+            let list: Vec<&str> = FUNCTIONS.iter().map(|(n, _)| *n).collect();
+            Err(format!(
+                "unsupported function `{f}`: use one of {}",
+                list.join(", ")
+            ))
+        }
+        Some((_, arity)) if *arity != arguments => Err(format!(
+            "`{f}` takes {arity} argument{}, not {arguments}",
+            if *arity == 1 { "" } else { "s" }
+        )),
+        Some(_) => Ok(()),
+    }
+}
 
 /// What a name in an expression stands for.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -448,16 +468,8 @@ impl Model {
                 check_expr(b, errors);
             }
             Expr::Call(f, args) => {
-                match FUNCTIONS.iter().find(|(name, _)| f == name) {
-                    None => {
-                        let list: Vec<&str> = FUNCTIONS.iter().map(|(n, _)| *n).collect();
-                        errors.push(f.span(), format!("unsupported function `{f}`: use one of {}", list.join(", ")));
-                    }
-                    Some((_, arity)) if *arity != args.len() => errors.push(
-                        f.span(),
-                        format!("`{f}` takes {arity} argument{}, not {}", if *arity == 1 { "" } else { "s" }, args.len()),
-                    ),
-                    Some(_) => {}
+                if let Err(message) = check_call(f, args.len()) {
+                    errors.push(f.span(), message);
                 }
                 for a in args {
                     check_expr(a, errors);

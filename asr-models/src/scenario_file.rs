@@ -1,0 +1,288 @@
+//! Scenario files (TOML): a user's path (a polyline, a graph `y = f(x)` or a parametric
+//! curve, the formulas in `mpc!`'s expression language), obstacles (points, circles,
+//! rectangles), the start state and the controller settings. Every mistake is an error
+//! naming its line.
+//!
+//! ```toml
+//! name = "zigzag"                      # optional: the file's stem
+//! start = [0.0, 0.0, 0.0, 0.15, 0.0]   # x, y, theta, u, r
+//! duration = 120.0                     # optional [s]
+//!
+//! [path]
+//! kind = "graph"                       # or "polyline" (points = [[x, y], ...]) or
+//! y = "1 - cos(2 * pi * x / 8)"        # "parametric" (x = "...", y = "...", t = [t0, t1])
+//! x = [0.0, 12.0]
+//!
+//! [[obstacles]]
+//! kind = "rectangle"                   # or "circle" (centre, radius) or "point" (at)
+//! centre = [4.0, 2.05]
+//! size = [0.4, 0.4]
+//!
+//! [controller]                         # optional; these are the defaults
+//! speed = 0.15                         # the re-planner's surge speed [m/s]
+//! s_obs = 50.0
+//! window = 0.25                        # the start-point window [m]
+//! u_max = 1.0                          # the tracker's soft limits
+//! r_max = 2.0
+//! planner = "mpc"                      # or "apf" (gains in an optional [apf] table)
+//! ```
+
+use std::ops::Range;
+
+use mpc_codegen::formula::Formula;
+use serde::Deserialize;
+use toml::Spanned;
+
+use crate::apf::Apf;
+use crate::controllers::AsrReplannerParams;
+use crate::path::Path;
+use crate::scenario::{Obstacle, Planner, Scenario};
+
+/// A mistake in a scenario file, at a line.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct FileError {
+    /// The line (from 1).
+    pub line: usize,
+    /// What is wrong.
+    pub message: String,
+}
+
+impl std::fmt::Display for FileError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "line {}: {}", self.line, self.message)
+    }
+}
+
+impl std::error::Error for FileError {}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct File {
+    name: Option<String>,
+    start: Spanned<[f64; 5]>,
+    duration: Option<Spanned<f64>>,
+    path: Spanned<PathSpec>,
+    #[serde(default)]
+    obstacles: Vec<Spanned<ObstacleSpec>>,
+    #[serde(default)]
+    controller: Option<Controller>,
+    apf: Option<ApfSpec>,
+}
+
+#[derive(Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+enum PathSpec {
+    Polyline {
+        points: Vec<[f64; 2]>,
+    },
+    Graph {
+        y: String,
+        x: [f64; 2],
+        step: Option<f64>,
+    },
+    Parametric {
+        x: String,
+        y: String,
+        t: [f64; 2],
+        samples: Option<usize>,
+    },
+}
+
+#[derive(Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+enum ObstacleSpec {
+    Point { at: [f64; 2] },
+    Circle { centre: [f64; 2], radius: f64 },
+    Rectangle { centre: [f64; 2], size: [f64; 2] },
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Controller {
+    speed: Option<Spanned<f64>>,
+    s_obs: Option<Spanned<f64>>,
+    window: Option<Spanned<f64>>,
+    u_max: Option<Spanned<f64>>,
+    r_max: Option<Spanned<f64>>,
+    planner: Option<Spanned<String>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ApfSpec {
+    attraction: Option<f64>,
+    repulsion: Option<f64>,
+    influence: Option<f64>,
+    lookahead: Option<f64>,
+}
+
+/// Samples of a graph path per metre of x unless the file says otherwise.
+const GRAPH_STEP: f64 = 0.01;
+/// Samples of a parametric path unless the file says otherwise.
+const PARAMETRIC_SAMPLES: usize = 2000;
+
+/// Reads a scenario from the text of a TOML file; `stem` names it when the file does not.
+pub fn parse(text: &str, stem: &str) -> Result<Scenario, FileError> {
+    let line = |span: Range<usize>| text[..span.start.min(text.len())].matches('\n').count() + 1;
+    let at = |span: Range<usize>, message: String| FileError {
+        line: line(span),
+        message,
+    };
+    let file: File = toml::from_str(text).map_err(|e| FileError {
+        line: e.span().map_or(1, line),
+        message: e.message().trim().to_string(),
+    })?;
+    let mut scenario = Scenario {
+        name: file.name.unwrap_or_else(|| stem.to_string()),
+        ..Scenario::a()
+    };
+    scenario.obstacles.clear();
+    let span = file.start.span();
+    scenario.start = *file.start.get_ref();
+    if !scenario.start.iter().all(|x| x.is_finite()) {
+        return Err(at(span, "`start` must be finite".into()));
+    }
+    if let Some(d) = file.duration {
+        scenario.duration = positive(d, &at, "duration")?;
+    }
+    let span = file.path.span();
+    scenario.path = path(file.path.into_inner()).map_err(|m| at(span, m))?;
+    for o in file.obstacles {
+        let span = o.span();
+        let obstacle = match o.into_inner() {
+            ObstacleSpec::Point { at } => Obstacle::Point { at },
+            ObstacleSpec::Circle { centre, radius } => Obstacle::Circle { centre, radius },
+            ObstacleSpec::Rectangle { centre, size } => Obstacle::Rectangle { centre, size },
+        };
+        let c = obstacle.centre();
+        if !(c.iter().all(|v| v.is_finite()) && obstacle.circumradius() >= 0.0) {
+            return Err(at(
+                span,
+                "an obstacle needs a finite centre and sizes at least 0".into(),
+            ));
+        }
+        scenario.obstacles.push(obstacle);
+    }
+    let capacity = AsrReplannerParams::<f64>::default().obstacles.capacity();
+    if scenario.obstacles.len() > capacity {
+        return Err(FileError {
+            line: 1,
+            message: format!(
+                "{} obstacles: the re-planner takes at most {capacity}",
+                scenario.obstacles.len()
+            ),
+        });
+    }
+    if let Some(c) = file.controller {
+        for (field, value, name) in [
+            (&mut scenario.speed, c.speed, "speed"),
+            (&mut scenario.s_obs, c.s_obs, "s_obs"),
+            (&mut scenario.window, c.window, "window"),
+            (&mut scenario.u_max, c.u_max, "u_max"),
+            (&mut scenario.r_max, c.r_max, "r_max"),
+        ] {
+            if let Some(v) = value {
+                *field = positive(v, &at, name)?;
+            }
+        }
+        if let Some(p) = c.planner {
+            let span = p.span();
+            scenario.planner = match p.into_inner().as_str() {
+                "mpc" => Planner::Mpc,
+                "apf" => Planner::Apf(Apf::default()),
+                other => {
+                    return Err(at(
+                        span,
+                        format!("unknown planner `{other}`: use \"mpc\" or \"apf\""),
+                    ));
+                }
+            };
+        }
+    }
+    if let (Some(gains), Planner::Apf(apf)) = (file.apf, &mut scenario.planner) {
+        for (field, value) in [
+            (&mut apf.attraction, gains.attraction),
+            (&mut apf.repulsion, gains.repulsion),
+            (&mut apf.influence, gains.influence),
+            (&mut apf.lookahead, gains.lookahead),
+        ] {
+            if let Some(v) = value {
+                *field = v;
+            }
+        }
+    }
+    Ok(scenario)
+}
+
+/// Reads the scenario file at `path`.
+pub fn read(path: &std::path::Path) -> Result<Scenario, Box<dyn std::error::Error>> {
+    let text = std::fs::read_to_string(path)?;
+    let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("file");
+    parse(&text, stem).map_err(|e| format!("{}: {e}", path.display()).into())
+}
+
+fn positive(
+    v: Spanned<f64>,
+    at: &dyn Fn(Range<usize>, String) -> FileError,
+    name: &str,
+) -> Result<f64, FileError> {
+    let span = v.span();
+    let v = v.into_inner();
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(at(
+            span,
+            format!("`{name}` must be a positive number, not {v}"),
+        ))
+    }
+}
+
+/// The path a specification describes, or what is wrong with it.
+fn path(spec: PathSpec) -> Result<Path, String> {
+    let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+    match spec {
+        PathSpec::Polyline { points } => {
+            if points.len() < 2 || !points.iter().all(|p| finite(p)) {
+                return Err("a polyline needs at least two points, all finite".into());
+            }
+            Ok(Path::polyline(points))
+        }
+        PathSpec::Graph { y, x, step } => {
+            let f = Formula::parse(&y, &["x"]).map_err(|m| format!("in `y`: {m}"))?;
+            let step = step.unwrap_or(GRAPH_STEP);
+            if !(finite(&x) && x[1] > x[0] && step > 0.0 && step.is_finite()) {
+                return Err("`x` must be [x0, x1] with x0 < x1, `step` positive".into());
+            }
+            sampled(Path::graph(|v| f.eval(&[v]), x[0], x[1], step))
+        }
+        PathSpec::Parametric { x, y, t, samples } => {
+            let fx = Formula::parse(&x, &["t"]).map_err(|m| format!("in `x`: {m}"))?;
+            let fy = Formula::parse(&y, &["t"]).map_err(|m| format!("in `y`: {m}"))?;
+            let n = samples.unwrap_or(PARAMETRIC_SAMPLES);
+            if !(finite(&t) && t[1] > t[0] && n >= 2) {
+                return Err("`t` must be [t0, t1] with t0 < t1, `samples` at least 2".into());
+            }
+            let points = (0..n)
+                .map(|k| {
+                    let s = t[0] + (t[1] - t[0]) * k as f64 / (n - 1) as f64;
+                    [fx.eval(&[s]), fy.eval(&[s])]
+                })
+                .collect();
+            sampled(Path::polyline(points))
+        }
+    }
+}
+
+/// A sampled path whose every point is finite (a formula may divide by zero).
+fn sampled(path: Path) -> Result<Path, String> {
+    if path
+        .points()
+        .iter()
+        .all(|p| p[0].is_finite() && p[1].is_finite())
+    {
+        Ok(path)
+    } else {
+        Err("the path's formula is not finite everywhere on its interval".into())
+    }
+}
