@@ -61,7 +61,7 @@ struct File {
     name: Option<String>,
     start: Spanned<[f64; 5]>,
     duration: Option<Spanned<f64>>,
-    path: Spanned<PathSpec>,
+    path: PathSpec,
     #[serde(default)]
     obstacles: Vec<Spanned<ObstacleSpec>>,
     #[serde(default)]
@@ -69,31 +69,29 @@ struct File {
     apf: Option<ApfSpec>,
 }
 
+/// A path table. Its fields are flat (not a tagged enum) so that the TOML reader keeps
+/// every field's position for its errors; [`path`] checks which fields a kind needs.
 #[derive(Deserialize)]
-#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
-enum PathSpec {
-    Polyline {
-        points: Vec<[f64; 2]>,
-    },
-    Graph {
-        y: String,
-        x: [f64; 2],
-        step: Option<f64>,
-    },
-    Parametric {
-        x: String,
-        y: String,
-        t: [f64; 2],
-        samples: Option<usize>,
-    },
+#[serde(deny_unknown_fields)]
+struct PathSpec {
+    kind: Spanned<String>,
+    points: Option<Vec<[f64; 2]>>,
+    x: Option<Spanned<toml::Value>>,
+    y: Option<Spanned<String>>,
+    t: Option<Spanned<[f64; 2]>>,
+    step: Option<f64>,
+    samples: Option<usize>,
 }
 
+/// An obstacle table, flat for the same reason.
 #[derive(Deserialize)]
-#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
-enum ObstacleSpec {
-    Point { at: [f64; 2] },
-    Circle { centre: [f64; 2], radius: f64 },
-    Rectangle { centre: [f64; 2], size: [f64; 2] },
+#[serde(deny_unknown_fields)]
+struct ObstacleSpec {
+    kind: Spanned<String>,
+    at: Option<[f64; 2]>,
+    centre: Option<[f64; 2]>,
+    radius: Option<f64>,
+    size: Option<[f64; 2]>,
 }
 
 #[derive(Deserialize)]
@@ -145,15 +143,10 @@ pub fn parse(text: &str, stem: &str) -> Result<Scenario, FileError> {
     if let Some(d) = file.duration {
         scenario.duration = positive(d, &at, "duration")?;
     }
-    let span = file.path.span();
-    scenario.path = path(file.path.into_inner()).map_err(|m| at(span, m))?;
+    scenario.path = path(file.path).map_err(|(span, m)| at(span, m))?;
     for o in file.obstacles {
         let span = o.span();
-        let obstacle = match o.into_inner() {
-            ObstacleSpec::Point { at } => Obstacle::Point { at },
-            ObstacleSpec::Circle { centre, radius } => Obstacle::Circle { centre, radius },
-            ObstacleSpec::Rectangle { centre, size } => Obstacle::Rectangle { centre, size },
-        };
+        let obstacle = obstacle(o.into_inner()).map_err(|(span, m)| at(span, m))?;
         let c = obstacle.centre();
         if !(c.iter().all(|v| v.is_finite()) && obstacle.circumradius() >= 0.0) {
             return Err(at(
@@ -238,30 +231,94 @@ fn positive(
     }
 }
 
-/// The path a specification describes, or what is wrong with it.
-fn path(spec: PathSpec) -> Result<Path, String> {
+/// The obstacle a table describes, or what is wrong with it and where.
+fn obstacle(spec: ObstacleSpec) -> Result<Obstacle, (Range<usize>, String)> {
+    let span = spec.kind.span();
+    let missing = |what: &str, kind: &str| (span.clone(), format!("a {kind} needs `{what}`"));
+    match spec.kind.get_ref().as_str() {
+        "point" => Ok(Obstacle::Point {
+            at: spec.at.ok_or_else(|| missing("at", "point"))?,
+        }),
+        "circle" => Ok(Obstacle::Circle {
+            centre: spec.centre.ok_or_else(|| missing("centre", "circle"))?,
+            radius: spec.radius.ok_or_else(|| missing("radius", "circle"))?,
+        }),
+        "rectangle" => Ok(Obstacle::Rectangle {
+            centre: spec.centre.ok_or_else(|| missing("centre", "rectangle"))?,
+            size: spec.size.ok_or_else(|| missing("size", "rectangle"))?,
+        }),
+        other => Err((
+            span.clone(),
+            format!("unknown obstacle kind `{other}`: use \"point\", \"circle\" or \"rectangle\""),
+        )),
+    }
+}
+
+/// The path a table describes, or what is wrong with it and where.
+fn path(spec: PathSpec) -> Result<Path, (Range<usize>, String)> {
     let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
-    match spec {
-        PathSpec::Polyline { points } => {
+    let kind = spec.kind.span();
+    let missing = |what: &str| {
+        (
+            kind.clone(),
+            format!("a {} path needs `{what}`", spec.kind.get_ref()),
+        )
+    };
+    let formula = |f: &Spanned<String>, variable: &str, name: &str| {
+        Formula::parse(f.get_ref(), &[variable])
+            .map_err(|m| (f.span(), format!("in `{name}`: {m}")))
+    };
+    let formula_in = |v: &Spanned<toml::Value>, variable: &str| match v.get_ref() {
+        toml::Value::String(text) => {
+            Formula::parse(text, &[variable]).map_err(|m| (v.span(), format!("in `x`: {m}")))
+        }
+        _ => Err((
+            v.span(),
+            "`x` must be a formula in `t` (a string)".to_string(),
+        )),
+    };
+    match spec.kind.get_ref().as_str() {
+        "polyline" => {
+            let points = spec.points.ok_or_else(|| missing("points"))?;
             if points.len() < 2 || !points.iter().all(|p| finite(p)) {
-                return Err("a polyline needs at least two points, all finite".into());
+                return Err((
+                    kind,
+                    "a polyline needs at least two points, all finite".into(),
+                ));
             }
             Ok(Path::polyline(points))
         }
-        PathSpec::Graph { y, x, step } => {
-            let f = Formula::parse(&y, &["x"]).map_err(|m| format!("in `y`: {m}"))?;
-            let step = step.unwrap_or(GRAPH_STEP);
-            if !(finite(&x) && x[1] > x[0] && step > 0.0 && step.is_finite()) {
-                return Err("`x` must be [x0, x1] with x0 < x1, `step` positive".into());
+        "graph" => {
+            let y = spec.y.ok_or_else(|| missing("y"))?;
+            let f = formula(&y, "x", "y")?;
+            let x = spec.x.ok_or_else(|| missing("x"))?;
+            let range: Option<[f64; 2]> = x.get_ref().clone().try_into().ok();
+            let step = spec.step.unwrap_or(GRAPH_STEP);
+            match range {
+                Some(r) if finite(&r) && r[1] > r[0] && step > 0.0 && step.is_finite() => {
+                    sampled(Path::graph(|v| f.eval(&[v]), r[0], r[1], step))
+                        .map_err(|m| (y.span(), m))
+                }
+                _ => Err((
+                    x.span(),
+                    "`x` must be [x0, x1] with x0 < x1, `step` positive".into(),
+                )),
             }
-            sampled(Path::graph(|v| f.eval(&[v]), x[0], x[1], step))
         }
-        PathSpec::Parametric { x, y, t, samples } => {
-            let fx = Formula::parse(&x, &["t"]).map_err(|m| format!("in `x`: {m}"))?;
-            let fy = Formula::parse(&y, &["t"]).map_err(|m| format!("in `y`: {m}"))?;
-            let n = samples.unwrap_or(PARAMETRIC_SAMPLES);
+        "parametric" => {
+            let (x, y) = (
+                spec.x.ok_or_else(|| missing("x"))?,
+                spec.y.ok_or_else(|| missing("y"))?,
+            );
+            let (fx, fy) = (formula_in(&x, "t")?, formula(&y, "t", "y")?);
+            let t = spec.t.ok_or_else(|| missing("t"))?;
+            let (span, t) = (t.span(), *t.get_ref());
+            let n = spec.samples.unwrap_or(PARAMETRIC_SAMPLES);
             if !(finite(&t) && t[1] > t[0] && n >= 2) {
-                return Err("`t` must be [t0, t1] with t0 < t1, `samples` at least 2".into());
+                return Err((
+                    span,
+                    "`t` must be [t0, t1] with t0 < t1, `samples` at least 2".into(),
+                ));
             }
             let points = (0..n)
                 .map(|k| {
@@ -269,8 +326,12 @@ fn path(spec: PathSpec) -> Result<Path, String> {
                     [fx.eval(&[s]), fy.eval(&[s])]
                 })
                 .collect();
-            sampled(Path::polyline(points))
+            sampled(Path::polyline(points)).map_err(|m| (x.span(), m))
         }
+        other => Err((
+            kind.clone(),
+            format!("unknown path kind `{other}`: use \"polyline\", \"graph\" or \"parametric\""),
+        )),
     }
 }
 

@@ -423,3 +423,76 @@ fn scenario_a_solves_are_the_witness_solves() {
         "scenario A: {periods} periods; re-planner worst witness KKT {worst_kkt:.1e}; tracker QP worst gap {worst_qp:.1e}, solution worst gap {worst_z:.1e}, raw thrust worst outside {worst_projection:.1e} N"
     );
 }
+
+/// The fast and far-off runs: some thruster sits at its limit for at least 10 consecutive
+/// periods, the raw QP thrusts stay within [-3, 3] N (1e-9) with nothing clamping them,
+/// and the robot still converges to the path (within 0.1 m over the last second) and
+/// reaches its end without touching the obstacle.
+#[test]
+fn saturating_runs_hold_the_limits_and_converge() {
+    use asr_models::scenario::Scenario;
+    use asr_models::two_layer::run;
+    for scenario in [Scenario::fast(), Scenario::far_off()] {
+        let result = run(&scenario).expect("the loop runs");
+        let longest = result.longest_at_thrust_limit();
+        let last: f64 = result
+            .records
+            .iter()
+            .rev()
+            .take(20)
+            .map(|r| r.path_error)
+            .fold(0.0, f64::max);
+        let projection = result
+            .records
+            .iter()
+            .map(|r| r.bound_projection)
+            .fold(0.0, f64::max);
+        let clearance = result.clearance(&scenario);
+        eprintln!(
+            "scenario {}: {} periods, {longest} consecutive at a thrust limit, max thrust {:.4} N, raw QP outside by {projection:e}, path error over the last second {last:.3} m, clearance {clearance:?}",
+            scenario.name,
+            result.records.len(),
+            result.max_thrust()
+        );
+        assert!(
+            longest >= 10,
+            "{}: {longest} periods at a limit",
+            scenario.name
+        );
+        assert!(projection <= 1e-9 && result.clamps == 0);
+        assert!(result.max_thrust() <= F_MAX + 1e-9);
+        assert!(
+            result.reached_end && last <= 0.1,
+            "{}: last error {last}",
+            scenario.name
+        );
+        assert!(clearance.iter().all(|c| *c > 0.0));
+    }
+}
+
+/// The paper's Fig. 8 claim on A: the APF baseline, through the same tracker, oscillates
+/// its heading more near the obstacle than the re-planner (and both keep the body clear).
+#[test]
+fn apf_oscillates_more_than_the_replanner_on_a() {
+    use asr_models::apf::Apf;
+    use asr_models::scenario::{Planner, Scenario};
+    use asr_models::summary::Summary;
+    use asr_models::two_layer::run;
+    let mpc = Scenario::a();
+    let apf = Scenario {
+        planner: Planner::Apf(Apf::default()),
+        ..Scenario::a()
+    };
+    let [m, a] = [&mpc, &apf].map(|s| Summary::new(s, &run(s).expect("the loop runs")));
+    eprintln!(
+        "scenario A: heading oscillation index MPC {} APF {}; clearance MPC {:?} APF {:?}; RMS error MPC {:.3} APF {:.3}",
+        m.heading_oscillation,
+        a.heading_oscillation,
+        m.min_clearance,
+        a.min_clearance,
+        m.rms_error,
+        a.rms_error
+    );
+    assert!(a.heading_oscillation > m.heading_oscillation);
+    assert!(a.reached_end && a.min_clearance.iter().all(|c| *c > 0.0));
+}

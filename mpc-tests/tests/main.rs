@@ -10,6 +10,7 @@ mod model;
 mod nonlinear;
 mod parse;
 mod qp;
+mod scenario_file;
 mod symbolic;
 mod ui;
 

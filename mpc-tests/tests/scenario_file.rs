@@ -1,0 +1,183 @@
+//! Scenario files (`asr_models::scenario_file`) and the run-time formulas their paths are
+//! written in (`mpc_codegen::formula`): what they read, and the line each mistake names.
+
+use asr_models::scenario::{Obstacle, Planner, Scenario};
+use asr_models::scenario_file::{FileError, parse};
+use mpc_codegen::formula::Formula;
+use proptest::prelude::*;
+
+use crate::config;
+
+proptest! {
+    #![proptest_config(config::cases(300))]
+
+    /// A formula's value is the closed form's, with every operator and function of the
+    /// language and the constant `pi`.
+    #[test]
+    fn formulas_evaluate_what_they_say(x in -3.0..3.0f64, t in 0.1..2.0f64) {
+        let f = Formula::parse(
+            "1 - cos(2 * pi * x / 8) + x^3 / t - sqrt(t) * exp(-x) + atan2(x, t) + min(x, t) * abs(x) + ln(t) + tanh(x) - max(x, -t)",
+            &["x", "t"],
+        )
+        .unwrap();
+        let want = 1.0 - (2.0 * std::f64::consts::PI * x / 8.0).cos() + x.powi(3) / t
+            - t.sqrt() * (-x).exp()
+            + x.atan2(t)
+            + x.min(t) * x.abs()
+            + t.ln()
+            + x.tanh()
+            - x.max(-t);
+        prop_assert!((f.eval(&[x, t]) - want).abs() <= 1e-12 * want.abs().max(1.0));
+    }
+}
+
+/// Formula mistakes name the token and the fix.
+#[test]
+fn formula_mistakes_say_what_to_write() {
+    let err = |text: &str| Formula::parse(text, &["x"]).unwrap_err();
+    assert!(
+        err("1 + q").contains("unknown name `q`: use `x` or `pi`"),
+        "{}",
+        err("1 + q")
+    );
+    assert!(err("sin(x, x)").contains("`sin` takes 1 argument, not 2"));
+    assert!(err("sinh(x)").contains("unsupported function `sinh`"));
+    assert!(err("x +").contains("`x +`"));
+    assert!(err("x y").contains("`x y`"));
+}
+
+/// The shipped example files read, and `b.toml` is scenario B: the same path to 1e-12,
+/// the same obstacles and start.
+#[test]
+fn shipped_files_read_and_b_is_scenario_b() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../asr-models/scenarios");
+    let mut names = Vec::new();
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let s = asr_models::scenario_file::read(&path).unwrap_or_else(|e| panic!("{e}"));
+        names.push(s.name);
+    }
+    names.sort();
+    assert_eq!(names, ["B-file", "arc", "slalom"]);
+    let file = asr_models::scenario_file::read(&dir.join("b.toml")).unwrap();
+    let b = Scenario::b();
+    assert_eq!(file.obstacles, b.obstacles);
+    assert_eq!(
+        (file.start, file.speed, file.s_obs, file.planner),
+        (b.start, b.speed, b.s_obs, b.planner)
+    );
+    let (p, q) = (file.path.points(), b.path.points());
+    assert_eq!(p.len(), q.len());
+    for (a, b) in p.iter().zip(q) {
+        assert!((a[0] - b[0]).abs() <= 1e-12 && (a[1] - b[1]).abs() <= 1e-12);
+    }
+}
+
+const GOOD: &str = r#"
+start = [0.0, 0.0, 0.0, 0.15, 0.0]
+duration = 30.0
+
+[path]
+kind = "parametric"
+x = "t"
+y = "0.5 * sin(t)"
+t = [0.0, 6.0]
+samples = 300
+
+[[obstacles]]
+kind = "point"
+at = [3.0, 0.1]
+
+[[obstacles]]
+kind = "circle"
+centre = [5.0, -0.5]
+radius = 0.2
+
+[controller]
+speed = 0.2
+planner = "apf"
+
+[apf]
+repulsion = 0.08
+"#;
+
+/// Every setting of a file arrives where it belongs.
+#[test]
+fn a_file_sets_what_it_says() {
+    let s = parse(GOOD, "good").unwrap();
+    assert_eq!(s.name, "good");
+    assert_eq!(s.duration, 30.0);
+    assert_eq!(s.speed, 0.2);
+    assert_eq!(s.path.points().len(), 300);
+    let end = s.path.end();
+    assert!((end[0] - 6.0).abs() < 1e-12 && (end[1] - 0.5 * 6.0f64.sin()).abs() < 1e-12);
+    assert_eq!(
+        s.obstacles,
+        vec![
+            Obstacle::Point { at: [3.0, 0.1] },
+            Obstacle::Circle {
+                centre: [5.0, -0.5],
+                radius: 0.2
+            }
+        ]
+    );
+    match s.planner {
+        Planner::Apf(a) => assert_eq!(a.repulsion, 0.08),
+        Planner::Mpc => panic!("the file asks for the APF planner"),
+    }
+}
+
+/// Each mistake, put into the good file at a known line, is an error naming that line.
+#[test]
+fn mistakes_name_their_line() {
+    let cases: [(&str, &str, &str); 9] = [
+        (
+            "duration = 30.0",
+            "duration = -1.0",
+            "`duration` must be a positive number",
+        ),
+        (
+            "start = [0.0, 0.0, 0.0, 0.15, 0.0]",
+            "start = [0.0, 0.0]",
+            "expected an array of length 5",
+        ),
+        (
+            "y = \"0.5 * sin(t)\"",
+            "y = \"0.5 * sin(q)\"",
+            "unknown name `q`",
+        ),
+        ("kind = \"parametric\"", "kind = \"spiral\"", "spiral"),
+        ("radius = 0.2", "radius = 0.2\ncolour = 3", "colour"),
+        ("speed = 0.2", "speed = \"fast\"", "invalid type"),
+        (
+            "planner = \"apf\"",
+            "planner = \"rrt\"",
+            "unknown planner `rrt`",
+        ),
+        ("t = [0.0, 6.0]", "t = [6.0, 0.0]", "t0 < t1"),
+        (
+            "at = [3.0, 0.1]",
+            "at = [3.0 0.1]",
+            "string values must be quoted",
+        ),
+    ];
+    for (good, bad, says) in cases {
+        let text = GOOD.replacen(good, bad, 1);
+        let err: FileError = parse(&text, "bad").expect_err(bad);
+        // The line of the offending text (the last of the replacement), or of the table
+        // holding it.
+        let lines: Vec<&str> = text.lines().collect();
+        let offending = bad.lines().last().unwrap();
+        let line = lines.iter().position(|l| *l == offending).unwrap() + 1;
+        let table = lines[..line]
+            .iter()
+            .rposition(|l| l.starts_with('['))
+            .map(|k| k + 1);
+        assert!(err.message.contains(says), "`{bad}`: {err}");
+        assert!(
+            err.line == line || Some(err.line) == table,
+            "`{bad}`: reported line {}, the mistake is on line {line} (its table on {table:?}): {err}",
+            err.line
+        );
+    }
+}
