@@ -122,7 +122,7 @@ fn replanner_is_optimal_for_the_witness() {
 
 /// Scenarios A and B at the default S_obs: the body never touches an obstacle, the run
 /// reaches the end of the path, the RMS error to the global path stays within 0.40 m (A)
-/// and 0.50 m (B), and nothing clamps the tracker's thrusts.
+/// and 0.50 m (B), the raw QP thrusts stay within [-3, 3] N (1e-9) and nothing clamps them.
 #[test]
 fn scenarios_a_and_b_reach_the_end_without_touching() {
     use asr_models::scenario::Scenario;
@@ -174,6 +174,7 @@ fn scenarios_a_and_b_reach_the_end_without_touching() {
         assert!(rms <= rms_limit, "{}: RMS error {rms}", scenario.name);
         assert_eq!(result.clamps, 0);
         assert!(result.max_thrust() <= F_MAX + 1e-9);
+        assert!(result.records.iter().all(|r| r.bound_projection <= 1e-9));
     }
 }
 
