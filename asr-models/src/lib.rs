@@ -2,8 +2,10 @@
 //! reading of its open points: the parameters ([`params`]), a plant written by hand and
 //! independent of the controllers' model ([`plant`]), and the two controllers declared with
 //! `mpc!` ([`controllers`]): the tracker in mode `rti` and the re-planner in mode `sqp`;
-//! global paths ([`path`]), the scenarios ([`scenario`]) and the loop that runs both layers
-//! ([`two_layer`]).
+//! global paths ([`path`]), the scenarios ([`scenario`]) and scenario files
+//! ([`scenario_file`]), the loop that runs both layers ([`two_layer`]), the artificial
+//! potential field baseline ([`apf`]), and what a run is judged and drawn by ([`summary`],
+//! [`figures`]).
 
 pub mod apf;
 pub mod controllers;
