@@ -14,8 +14,8 @@ def fmt(ns):
 
 
 groups = sys.argv[1:] or sorted(p.name for p in root.iterdir() if p.is_dir() and p.name != "report")
-print("| group | contender | median | vs first |")
-print("| --- | --- | --- | --- |")
+print("| group | contender | median | vs first | operations | operations per ns |")
+print("| --- | --- | --- | --- | --- | --- |")
 for group in groups:
     medians = {}
     for est in (root / group).glob("*/new/estimates.json"):
@@ -24,5 +24,9 @@ for group in groups:
     if not names:
         continue
     base = medians[names[0]]
+    ops_file = root / group / "operations.json"
+    operations = json.loads(ops_file.read_text()) if ops_file.exists() else {}
     for name in names:
-        print(f"| {group} | {name} | {fmt(medians[name])} | {medians[name] / base:.1f}x |")
+        ops = operations.get(name)
+        ops_cells = f"{ops:,.0f} | {ops / medians[name]:.2f}" if ops else " | "
+        print(f"| {group} | {name} | {fmt(medians[name])} | {medians[name] / base:.1f}x | {ops_cells} |")

@@ -189,6 +189,18 @@ impl TwoLayer {
         }
     }
 
+    /// Back to a fresh loop's state: both controllers reset, the start point at the path's
+    /// beginning, no previous input.
+    pub fn reset(&mut self) {
+        self.replanner.reset();
+        self.tracker.reset();
+        self.s_start = 0.0;
+        self.previous_r = 0.0;
+        self.previous_thrust = [0.0; 4];
+        self.last_replan = None;
+        self.last_track = None;
+    }
+
     /// The tracker (its last QP: [`AsrTrackerRti::qp`]).
     pub fn tracker(&self) -> &AsrTrackerRti {
         &self.tracker

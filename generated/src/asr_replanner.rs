@@ -2520,7 +2520,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
             max_row_violation,
             bound_projection,
             operations: iterations * AsrReplanner::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(2usize, 0usize, qp_iterations, false),
+                + ::mpc_runtime::qp::operations(
+                    2usize,
+                    2usize,
+                    0usize,
+                    qp_iterations,
+                    false,
+                ),
         })
     }
 }

@@ -6618,7 +6618,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
             max_row_violation,
             bound_projection,
             operations: iterations * AsrTracker::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(88usize, 82usize, qp_iterations, false),
+                + ::mpc_runtime::qp::operations(
+                    88usize,
+                    8usize,
+                    82usize,
+                    qp_iterations,
+                    false,
+                ),
         })
     }
 }
@@ -23021,7 +23027,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
             max_row_violation,
             bound_projection,
             operations: iterations * AsrTrackerUnrolled::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(88usize, 82usize, qp_iterations, false),
+                + ::mpc_runtime::qp::operations(
+                    88usize,
+                    8usize,
+                    82usize,
+                    qp_iterations,
+                    false,
+                ),
         })
     }
 }

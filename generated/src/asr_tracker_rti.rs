@@ -6513,7 +6513,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
             max_row_violation,
             bound_projection,
             operations: iterations * AsrTrackerRti::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(88usize, 80usize, qp_iterations, false),
+                + ::mpc_runtime::qp::operations(
+                    88usize,
+                    8usize,
+                    80usize,
+                    qp_iterations,
+                    false,
+                ),
         })
     }
 }

@@ -5472,7 +5472,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Bicycle<T> {
             max_row_violation,
             bound_projection,
             operations: iterations * Bicycle::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(6usize, 2usize, qp_iterations, false),
+                + ::mpc_runtime::qp::operations(
+                    6usize,
+                    6usize,
+                    2usize,
+                    qp_iterations,
+                    false,
+                ),
         })
     }
 }

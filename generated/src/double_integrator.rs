@@ -1599,7 +1599,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
             max_row_violation,
             bound_projection,
             operations: iterations * DoubleIntegrator::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(4usize, 0usize, qp_iterations, true),
+                + ::mpc_runtime::qp::operations(
+                    4usize,
+                    4usize,
+                    0usize,
+                    qp_iterations,
+                    true,
+                ),
         })
     }
 }

@@ -10,7 +10,9 @@
 //! - [`rate_limited`]: increment bounds given at run time;
 //! - [`obstacle_unicycle`]: nonlinear, obstacle penalties over a run-time array, mode `sqp`;
 //! - [`soft_circle`]: a soft nonlinear constraint (a bounded output), mode `sqp`;
-//! - [`bicycle`]: a nonlinear tracker, mode `rti`.
+//! - [`bicycle`]: a nonlinear tracker, mode `rti`;
+//! - the ASR's controllers and the other vehicles (`asr-models`, `mpc-vehicles`), whose
+//!   spec files live in their crates.
 #![no_std]
 
 // The expansions are prettyplease's formatting, which the staleness test compares.
@@ -23,14 +25,22 @@ pub mod asr_tracker_rti;
 #[rustfmt::skip]
 pub mod bicycle;
 #[rustfmt::skip]
+pub mod diff_drive;
+#[rustfmt::skip]
 pub mod double_integrator;
 #[rustfmt::skip]
 pub mod mass_spring;
 #[rustfmt::skip]
+pub mod mass_spring_damper;
+#[rustfmt::skip]
 pub mod obstacle_unicycle;
+#[rustfmt::skip]
+pub mod quadrotor;
 #[rustfmt::skip]
 pub mod rate_limited;
 #[rustfmt::skip]
 pub mod soft_circle;
 #[rustfmt::skip]
 pub mod unicycle;
+#[rustfmt::skip]
+pub mod vessel;

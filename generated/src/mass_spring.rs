@@ -3656,7 +3656,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
             max_row_violation,
             bound_projection,
             operations: iterations * MassSpring::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(48usize, 45usize, qp_iterations, true),
+                + ::mpc_runtime::qp::operations(
+                    48usize,
+                    3usize,
+                    45usize,
+                    qp_iterations,
+                    true,
+                ),
         })
     }
 }

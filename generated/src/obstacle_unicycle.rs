@@ -5713,7 +5713,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
             max_row_violation,
             bound_projection,
             operations: iterations * ObstacleUnicycle::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(6usize, 0usize, qp_iterations, false),
+                + ::mpc_runtime::qp::operations(
+                    6usize,
+                    6usize,
+                    0usize,
+                    qp_iterations,
+                    false,
+                ),
         })
     }
 }

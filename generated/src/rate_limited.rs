@@ -2042,7 +2042,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
             max_row_violation,
             bound_projection,
             operations: iterations * RateLimited::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(8usize, 6usize, qp_iterations, true),
+                + ::mpc_runtime::qp::operations(
+                    8usize,
+                    8usize,
+                    6usize,
+                    qp_iterations,
+                    true,
+                ),
         })
     }
 }

@@ -1477,7 +1477,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
             max_row_violation,
             bound_projection,
             operations: iterations * SoftCircle::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(18usize, 12usize, qp_iterations, false),
+                + ::mpc_runtime::qp::operations(
+                    18usize,
+                    6usize,
+                    12usize,
+                    qp_iterations,
+                    false,
+                ),
         })
     }
 }

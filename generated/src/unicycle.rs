@@ -3719,7 +3719,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
             max_row_violation,
             bound_projection,
             operations: iterations * Unicycle::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(6usize, 0usize, qp_iterations, false),
+                + ::mpc_runtime::qp::operations(
+                    6usize,
+                    6usize,
+                    0usize,
+                    qp_iterations,
+                    false,
+                ),
         })
     }
 }
@@ -5695,7 +5701,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
             max_row_violation,
             bound_projection,
             operations: iterations * UnicycleLooped::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(6usize, 0usize, qp_iterations, false),
+                + ::mpc_runtime::qp::operations(
+                    6usize,
+                    6usize,
+                    0usize,
+                    qp_iterations,
+                    false,
+                ),
         })
     }
 }

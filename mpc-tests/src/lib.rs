@@ -5,31 +5,92 @@ pub mod dense;
 pub mod mpc_like;
 pub mod qp_cases;
 
-/// The paper's ASR parameters with DESIGN.md's reading: `asr-models`' own, the one place
-/// test models and generated problems take them from.
+/// The paper's ASR parameters with DESIGN.md's reading (`asr-models`' own, the one place
+/// test models and generated problems take them from), and the two layers' closed-loop
+/// solves posed to the witness.
 pub mod asr {
     pub use asr_models::params::*;
+
+    use asr_models::scenario::Scenario;
+    use asr_models::two_layer::{ReplannerSolve, TrackerSolve, run_with};
+    use mpc_runtime::reference::mpc::StepData;
+
+    /// The witness's data for the re-planner's solve of a period.
+    pub fn replanner_data(r: &ReplannerSolve) -> StepData {
+        StepData {
+            state: r.state.to_array().to_vec(),
+            track: r.reference.track.iter().map(|row| row.to_vec()).collect(),
+            input_reference: r.reference.input.to_array().to_vec(),
+            previous_input: r.reference.previous_input.to_array().to_vec(),
+            params: r.params.scalars().to_vec(),
+            previous_moves: r
+                .previous_moves
+                .iter()
+                .map(|m| m.to_array().to_vec())
+                .collect(),
+            arrays: vec![
+                r.params
+                    .obstacles
+                    .as_slice()
+                    .iter()
+                    .map(|o| o.to_array().to_vec())
+                    .collect(),
+            ],
+        }
+    }
+
+    /// The witness's data for the tracker's solve of a period.
+    pub fn tracker_data(t: &TrackerSolve) -> StepData {
+        StepData {
+            state: t.state.to_array().to_vec(),
+            track: t.reference.track.iter().map(|row| row.to_vec()).collect(),
+            input_reference: t.reference.input.to_array().to_vec(),
+            previous_input: t.reference.previous_input.to_array().to_vec(),
+            params: t.params.scalars().to_vec(),
+            previous_moves: t
+                .previous_moves
+                .iter()
+                .map(|m| m.to_array().to_vec())
+                .collect(),
+            arrays: vec![],
+        }
+    }
+
+    /// One closed-loop period: the plant's state and both layers' solves.
+    #[derive(Clone, Debug)]
+    pub struct Period {
+        /// The plant's state at the period's start.
+        pub state: [f64; 5],
+        /// The re-planner's solve.
+        pub replan: ReplannerSolve,
+        /// The tracker's solve.
+        pub track: TrackerSolve,
+    }
+
+    /// The first `periods` periods of `scenario` in the closed loop (fewer if it ends).
+    pub fn record(scenario: &Scenario, periods: usize) -> Vec<Period> {
+        let scenario = Scenario {
+            duration: periods as f64 * T,
+            ..scenario.clone()
+        };
+        let mut out = Vec::new();
+        run_with(&scenario, &mut |_, layers| {
+            let (replan, track) = (layers.last_replan, layers.last_track);
+            let (Some(replan), Some(track)) = (replan, track) else {
+                return;
+            };
+            out.push(Period {
+                state: track.state.to_array(),
+                replan,
+                track,
+            });
+        })
+        .expect("the closed loop runs");
+        out.truncate(periods);
+        out
+    }
 }
 
-/// Classical RK4 for the tests' hand-written models: `substeps` steps of `dt / substeps`
-/// of `x' = f(x)` (the input held), written independently of the code generator's.
-pub fn rk4<const N: usize>(
-    f: impl Fn(&[f64; N]) -> [f64; N],
-    x: &[f64; N],
-    dt: f64,
-    substeps: usize,
-) -> [f64; N] {
-    let h = dt / substeps as f64;
-    let add = |a: &[f64; N], k: &[f64; N], c: f64| -> [f64; N] {
-        std::array::from_fn(|i| a[i] + c * k[i])
-    };
-    let mut x = *x;
-    for _ in 0..substeps {
-        let k1 = f(&x);
-        let k2 = f(&add(&x, &k1, h / 2.0));
-        let k3 = f(&add(&x, &k2, h / 2.0));
-        let k4 = f(&add(&x, &k3, h));
-        x = std::array::from_fn(|i| x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
-    }
-    x
-}
+/// Classical RK4 for the tests' hand-written models (the vehicles' own, the one written
+/// independently of the code generator's).
+pub use mpc_vehicles::rk4;

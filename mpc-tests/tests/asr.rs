@@ -307,27 +307,6 @@ fn figures_render_in_svg_and_png() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
-/// The witness's view of a layer's solve in the loop: its arguments and starting moves.
-fn case_of(
-    state: &[f64],
-    track: &[[f64; 3]],
-    input_reference: &[f64],
-    previous_input: &[f64],
-    params: &[f64],
-    previous_moves: Vec<Vec<f64>>,
-    arrays: Vec<Vec<Vec<f64>>>,
-) -> Case {
-    Case {
-        state: state.to_vec(),
-        track: track.iter().map(|r| r.to_vec()).collect(),
-        input_reference: input_reference.to_vec(),
-        previous_input: previous_input.to_vec(),
-        params: params.to_vec(),
-        previous_moves,
-        arrays,
-    }
-}
-
 /// Scenario A, period by period: every re-planner solve converges and passes the witness's
 /// KKT check (1e-8); every tracker QP is the witness's QP at the same linearisation point
 /// (1e-9) and its answer the witness's solution (1e-6); the raw QP thrusts lie within
@@ -339,49 +318,20 @@ fn scenario_a_solves_are_the_witness_solves() {
     use mpc_runtime::mpc::Status;
     use mpc_runtime::reference::mpc::{condensed, kkt_residual, shifted, solve as witness};
     use mpc_runtime::reference::qp::ReferenceStatus;
+    use mpc_tests::asr::{replanner_data, tracker_data};
 
     let (mut periods, mut worst_kkt, mut worst_qp, mut worst_z) = (0, 0.0f64, 0.0f64, 0.0f64);
     let mut worst_projection = 0.0f64;
     let result = run_with(&Scenario::a(), &mut |k, layers| {
         let r = layers.last_replan.as_ref().expect("the re-planner ran");
-        let obstacles = r
-            .params
-            .obstacles
-            .as_slice()
-            .iter()
-            .map(|o| o.to_array().to_vec());
-        let case = case_of(
-            &r.state.to_array(),
-            &r.reference.track,
-            &r.reference.input.to_array(),
-            &r.reference.previous_input.to_array(),
-            &r.params.scalars(),
-            r.previous_moves
-                .iter()
-                .map(|m| m.to_array().to_vec())
-                .collect(),
-            vec![obstacles.collect()],
-        );
         assert_eq!(r.step.status, Status::Converged, "period {k}: re-planner");
         let moves: Vec<Vec<f64>> = r.step.moves.iter().map(|m| m.to_array().to_vec()).collect();
-        let kkt = kkt_residual::<AsrReplanner>(&case.data(), &moves);
+        let kkt = kkt_residual::<AsrReplanner>(&replanner_data(r), &moves);
         assert!(kkt <= 1e-8, "period {k}: witness KKT residual {kkt:e}");
         worst_kkt = worst_kkt.max(kkt);
 
         let t = layers.last_track.as_ref().expect("the tracker ran");
-        let case = case_of(
-            &t.state.to_array(),
-            &t.reference.track,
-            &t.reference.input.to_array(),
-            &t.reference.previous_input.to_array(),
-            &t.params.scalars(),
-            t.previous_moves
-                .iter()
-                .map(|m| m.to_array().to_vec())
-                .collect(),
-            vec![],
-        );
-        let data = case.data();
+        let data = tracker_data(t);
         let view = condensed::<AsrTrackerRti>(&data, &shifted(&data));
         let qp = layers.tracker().qp();
         let flat = |m: &Vec<Vec<f64>>| m.iter().flatten().copied().collect::<Vec<f64>>();

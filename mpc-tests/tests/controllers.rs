@@ -71,7 +71,7 @@ pub(crate) fn reference_rows(
 }
 
 /// What a comparison found.
-#[derive(Default)]
+#[derive(Default, Debug)]
 pub(crate) struct Tally {
     pub(crate) cases: usize,
     pub(crate) input_active: usize,

@@ -13,6 +13,7 @@ mod qp;
 mod scenario_file;
 mod symbolic;
 mod ui;
+mod vehicles;
 
 /// Every allocation is counted, per thread, for `contract::solves_allocate_nothing`.
 #[global_allocator]

@@ -51,15 +51,25 @@ pub(crate) fn factorise_into<T: Real, const N: usize>(
         max_diag = max_diag.max(row[i].abs());
     }
     let pivot_floor = T::EPSILON * max_diag;
+    // The envelope: row i of H (lower triangle) is zero left of column `first[i]`. The
+    // factor keeps that envelope, so the loops run only inside it: a QP whose slacks have a
+    // diagonal Hessian block costs the dense block's cube, not the whole problem's.
+    let mut first = [0usize; N];
+    for (i, row) in h.iter().enumerate() {
+        first[i] = row[..i].iter().position(|x| *x != T::ZERO).unwrap_or(i);
+    }
     // H = L D L' with L unit lower triangular (into `out`), then L_chol^-1 = D^-1/2 L^-1.
     // The LDL' form keeps square roots off the critical path: one division per column is
     // all the recurrence waits for, and the N square roots at the end are independent.
     let mut d_of = [T::ZERO; N];
     let mut inv_d = [T::ZERO; N];
     let mut w = [T::ZERO; N];
+    for row in out.iter_mut() {
+        *row = [T::ZERO; N];
+    }
     for j in 0..N {
         let mut d = h[j][j];
-        for k in 0..j {
+        for k in first[j]..j {
             w[k] = out[j][k] * d_of[k];
             d -= out[j][k] * w[k];
         }
@@ -71,12 +81,12 @@ pub(crate) fn factorise_into<T: Real, const N: usize>(
         d_of[j] = d;
         inv_d[j] = inv;
         out[j][j] = T::ONE;
-        for k in j + 1..N {
-            out[j][k] = T::ZERO;
-        }
         for i in j + 1..N {
+            if j < first[i] {
+                continue;
+            }
             let mut s = h[i][j];
-            for k in 0..j {
+            for k in first[i].max(first[j])..j {
                 s -= out[i][k] * w[k];
             }
             out[i][j] = s * inv;
@@ -84,11 +94,12 @@ pub(crate) fn factorise_into<T: Real, const N: usize>(
     }
     // L^-1 in place (unit diagonal, so no division), column by column from the left:
     // column i of the inverse needs only columns >= i of L, which are not yet overwritten,
-    // and the entries of its own column above the current row, which already are.
+    // and the entries of its own column above the current row, which already are. Row k
+    // of L is zero left of `first[k]`, which bounds each sum.
     for i in 0..N {
         for k in i + 1..N {
             let mut s = out[k][i];
-            for j in i + 1..k {
+            for j in (i + 1).max(first[k])..k {
                 s += out[k][j] * out[j][i];
             }
             out[k][i] = -s;

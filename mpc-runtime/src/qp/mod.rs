@@ -32,11 +32,23 @@ pub use factor::QpFactor;
 pub use problem::{ActiveSet, QpProblem, QpSettings, QpSolution, QpStatus, Side, Start};
 
 /// An estimate of the arithmetic operations of one solve of `n` variables and `m` rows
-/// taking `iterations` working-set changes: the factorisation (`n^3`, unless the factor was
-/// given), the unconstrained start (`2 n^2`), and per iteration a scan of the rows
-/// (`2 n m`) and the step and factor updates (about `8 n^2`). It makes operation counts
-/// comparable across problems; it is not a measurement.
-pub const fn operations(n: usize, m: usize, iterations: usize, factored: bool) -> usize {
-    let factor = if factored { 0 } else { n * n * n };
+/// taking `iterations` working-set changes, the Hessian dense in its leading `dense`
+/// variables and diagonal after them (the slacks): the factorisation (`dense^3 + n^2`
+/// inside the Hessian's envelope, unless the factor was given), the unconstrained start
+/// (`2 n^2`), and per iteration a scan of the rows (`2 n m`) and the step and factor
+/// updates (about `8 n^2`). It makes operation counts comparable across problems; it is
+/// not a measurement.
+pub const fn operations(
+    n: usize,
+    dense: usize,
+    m: usize,
+    iterations: usize,
+    factored: bool,
+) -> usize {
+    let factor = if factored {
+        0
+    } else {
+        dense * dense * dense + n * n
+    };
     factor + 2 * n * n + iterations * (2 * n * m + 8 * n * n)
 }

@@ -23,12 +23,13 @@ pub fn generated_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../generated")
 }
 
-/// The folders holding spec files: the test instances, and the ASR's controllers (which
-/// `asr-models` declares by including its spec files).
-pub fn spec_dirs() -> [PathBuf; 2] {
+/// The folders holding spec files: the test instances, the ASR's controllers and the other
+/// vehicles (which `asr-models` and `mpc-vehicles` declare by including their spec files).
+pub fn spec_dirs() -> [PathBuf; 3] {
     [
         generated_dir().join("specs"),
         generated_dir().join("../asr-models/specs"),
+        generated_dir().join("../vehicles/specs"),
     ]
 }
 

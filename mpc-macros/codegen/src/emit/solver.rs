@@ -1192,7 +1192,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                     max_row_violation,
                     bound_projection,
                     operations: iterations * #name::GENERATED_OPERATIONS
-                        + #rt::qp::operations(#n, #m, qp_iterations, #factored),
+                        + #rt::qp::operations(#n, #nuc, #m, qp_iterations, #factored),
                 })
             }
         }

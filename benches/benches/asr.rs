@@ -1,0 +1,211 @@
+//! The ASR's two layers on closed-loop data: `RECORDED` consecutive periods of scenarios A
+//! and B (the plant, both layers, the start-point rule), each layer's arguments and starting
+//! moves recorded, then replayed in order through `black_box`, so that warm starts meet
+//! the problems they met in the loop and never the same one twice in a row.
+//!
+//! - `tracker_step`: one `rti` call (simulate, linearise, condense, solve) against the
+//!   witness's uncondensed Clarabel solve of the same step;
+//! - `replanner_step`: one `sqp` solve to its tolerance against the witness's SQP (Clarabel
+//!   sub-problems) and against OpEn's PANOC on the same single-shooting problem (the emitted
+//!   objective and gradient, the box on the moves), warm-started from the same shifted
+//!   moves;
+//! - `two_layer_step`: a whole period of both layers with the hand-over.
+//!
+//! Each generated group writes the mean operation count of its solves beside criterion's
+//! estimates (`target/criterion/<group>/operations.json`) for `scripts/bench_table.py`.
+
+use std::cell::RefCell;
+use std::hint::black_box;
+
+use asr_models::controllers::*;
+use asr_models::scenario::Scenario;
+use asr_models::two_layer::TwoLayer;
+use criterion::{Criterion, criterion_group, criterion_main};
+use mpc_runtime::reference::mpc::{StepData, shifted, solve as witness, sqp};
+use mpc_tests::asr::{Period, record, replanner_data, tracker_data};
+use optimization_engine::Problem;
+use optimization_engine::constraints::Rectangle;
+use optimization_engine::panoc::{PANOCCache, PANOCOptimizer};
+
+/// Periods recorded per scenario (A, then B).
+const RECORDED: usize = 300;
+
+/// PANOC's tolerance on its fixed-point residual: small enough that every replayed solve
+/// lands within 1e-6 of the generated answer (checked when the data is recorded).
+const PANOC_TOLERANCE: f64 = 1e-9;
+
+fn periods() -> Vec<Period> {
+    let mut v = record(&Scenario::a(), RECORDED);
+    v.extend(record(&Scenario::b(), RECORDED));
+    v
+}
+
+/// Writes the mean operation count of a group's generated solves for the table script.
+fn write_operations(group: &str, operations: f64) {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../target/criterion")
+        .join(group);
+    if std::fs::create_dir_all(&dir).is_ok() {
+        let _ = std::fs::write(
+            dir.join("operations.json"),
+            format!("{{\"generated\": {operations}}}"),
+        );
+    }
+    eprintln!("{group}: generated solves take {operations:.0} operations on average");
+}
+
+fn tracker_step(c: &mut Criterion) {
+    let periods = periods();
+    let data: Vec<StepData> = periods.iter().map(|p| tracker_data(&p.track)).collect();
+    let n = periods.len() as f64;
+    write_operations(
+        "tracker_step",
+        periods
+            .iter()
+            .map(|p| p.track.step.operations as f64)
+            .sum::<f64>()
+            / n,
+    );
+    let mut g = c.benchmark_group("tracker_step");
+    let mut tracker = Box::new(AsrTrackerRti::new());
+    let mut k = 0;
+    g.bench_function("generated", |b| {
+        b.iter(|| {
+            k = (k + 1) % periods.len();
+            let t = &periods[k].track;
+            tracker.set_moves(&t.previous_moves);
+            tracker
+                .solve(
+                    black_box(&t.state),
+                    black_box(&t.reference),
+                    black_box(&t.params),
+                )
+                .map(|s| s.input.f1)
+        })
+    });
+    g.bench_function("generic_clarabel", |b| {
+        b.iter(|| {
+            k = (k + 1) % data.len();
+            witness::<AsrTrackerRti>(black_box(&data[k])).z[0]
+        })
+    });
+    g.finish();
+}
+
+/// The replayed re-planner solve `p` by PANOC from the shifted moves: its moves.
+fn panoc(p: &Period, gradient_of: &RefCell<AsrReplanner>, cache: &mut PANOCCache) -> [f64; 2] {
+    let r = &p.replan;
+    let to_moves = |u: &[f64]| [[u[0]], [u[1]]];
+    let cost = |u: &[f64], c: &mut f64| {
+        *c = AsrReplanner::objective(&r.state, &to_moves(u), &r.reference, &r.params);
+        Ok(())
+    };
+    let gradient = |u: &[f64], g: &mut [f64]| {
+        let d = gradient_of
+            .borrow_mut()
+            .objective_gradient(&r.state, &to_moves(u), &r.reference, &r.params)
+            .map_err(|_| {
+                optimization_engine::SolverError::NotFiniteComputation("the gradient is not finite")
+            })?;
+        g.copy_from_slice(&d);
+        Ok(())
+    };
+    let (lo, hi) = ([-0.5; 2], [0.5; 2]);
+    let bounds = Rectangle::new(Some(&lo), Some(&hi));
+    let problem = Problem::new(&bounds, gradient, cost);
+    let mut optimizer = PANOCOptimizer::new(problem, cache).with_max_iter(2000);
+    // Warm start exactly as the generated solve: the previous moves shifted by one.
+    let last = r.previous_moves[1].r;
+    let mut u = [last, last];
+    let _ = optimizer.solve(&mut u);
+    u
+}
+
+fn replanner_step(c: &mut Criterion) {
+    let periods = periods();
+    let data: Vec<StepData> = periods.iter().map(|p| replanner_data(&p.replan)).collect();
+    let n = periods.len() as f64;
+    write_operations(
+        "replanner_step",
+        periods
+            .iter()
+            .map(|p| p.replan.step.operations as f64)
+            .sum::<f64>()
+            / n,
+    );
+    let gradient_of = RefCell::new(AsrReplanner::new());
+    let mut cache = PANOCCache::new(AsrReplanner::MOVES, PANOC_TOLERANCE, 5);
+    // PANOC reaches the generated optimum on every replayed solve.
+    let worst = periods
+        .iter()
+        .map(|p| {
+            let u = panoc(p, &gradient_of, &mut cache);
+            let m = p.replan.step.moves;
+            (u[0] - m[0].r).abs().max((u[1] - m[1].r).abs())
+        })
+        .fold(0.0f64, f64::max);
+    eprintln!("replanner_step: PANOC's worst distance to the generated answer {worst:.1e}");
+    assert!(
+        worst <= 1e-6,
+        "PANOC at tolerance {PANOC_TOLERANCE:e} misses by {worst:e}"
+    );
+    let mut g = c.benchmark_group("replanner_step");
+    let mut replanner = Box::new(AsrReplanner::new());
+    let mut k = 0;
+    g.bench_function("generated", |b| {
+        b.iter(|| {
+            k = (k + 1) % periods.len();
+            let r = &periods[k].replan;
+            replanner.set_moves(&r.previous_moves);
+            replanner
+                .solve(
+                    black_box(&r.state),
+                    black_box(&r.reference),
+                    black_box(&r.params),
+                )
+                .map(|s| s.input.r)
+        })
+    });
+    g.bench_function("open", |b| {
+        b.iter(|| {
+            k = (k + 1) % periods.len();
+            panoc(black_box(&periods[k]), &gradient_of, &mut cache)[0]
+        })
+    });
+    g.bench_function("generic_clarabel", |b| {
+        b.iter(|| {
+            k = (k + 1) % data.len();
+            let d = black_box(&data[k]);
+            sqp::<AsrReplanner>(d, &shifted(d), 50, 1e-8).moves[0][0]
+        })
+    });
+    g.finish();
+}
+
+fn two_layer_step(c: &mut Criterion) {
+    let scenario = Scenario::a();
+    let periods = record(&scenario, 2 * RECORDED);
+    let mut g = c.benchmark_group("two_layer_step");
+    let mut layers = TwoLayer::new();
+    let mut k = 0;
+    g.bench_function("generated", |b| {
+        b.iter(|| {
+            // In order from a fresh loop, as it ran: the start point never moves back.
+            if k == 0 {
+                layers.reset();
+            }
+            let record = layers.step(&scenario, black_box(&periods[k].state));
+            k = (k + 1) % periods.len();
+            record.map(|r| r.thrust[0])
+        })
+    });
+    g.finish();
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default()
+        .measurement_time(std::time::Duration::from_secs(5));
+    targets = tracker_step, replanner_step, two_layer_step
+}
+criterion_main!(benches);

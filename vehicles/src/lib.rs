@@ -1,0 +1,306 @@
+//! Vehicles other than the ASR, each declared with `mpc!` in a spec file of `specs/` (whose
+//! expansion is committed under `generated/src`, like every instance's) beside a
+//! hand-written model of the same vehicle, independent of the macro's equations, that the
+//! closed loops use as the plant ([`closed_loop`]).
+//!
+//! - [`diff_drive`]: a differential-drive ground robot, wheel-speed limits (`rti`);
+//! - [`vessel`]: a three-degree-of-freedom surface vessel (Fossen's model) in a current
+//!   given at run time (`rti`);
+//! - [`quadrotor`]: a planar quadrotor, thrust limits (`rti`);
+//! - [`mass_spring_damper`]: linear, on the compile-time path (`qp`).
+
+use mpc_runtime::mpc::{Arguments, Controller, Model, SolveError};
+
+/// Classical RK4: `substeps` steps of `dt / substeps` of `x' = f(x)`.
+pub fn rk4<const N: usize>(
+    f: impl Fn(&[f64; N]) -> [f64; N],
+    x: &[f64; N],
+    dt: f64,
+    substeps: usize,
+) -> [f64; N] {
+    let h = dt / substeps as f64;
+    let add = |a: &[f64; N], k: &[f64; N], c: f64| -> [f64; N] {
+        std::array::from_fn(|i| a[i] + c * k[i])
+    };
+    let mut x = *x;
+    for _ in 0..substeps {
+        let k1 = f(&x);
+        let k2 = f(&add(&x, &k1, h / 2.0));
+        let k3 = f(&add(&x, &k2, h / 2.0));
+        let k4 = f(&add(&x, &k3, h));
+        x = std::array::from_fn(|i| x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
+    }
+    x
+}
+
+/// A closed loop's record: the plant's states (one more than the inputs) and the inputs
+/// applied.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Trajectory {
+    /// The plant's state at each period's start, and after the last.
+    pub states: Vec<Vec<f64>>,
+    /// The inputs applied.
+    pub inputs: Vec<Vec<f64>>,
+}
+
+/// A plant over one control period: the next state from the state and the input.
+pub type PlantStep = dyn Fn(&[f64], &[f64]) -> Vec<f64>;
+
+/// What a closed loop needs besides the controller: the hand-written plant, a constant
+/// reference row for every stage, the input reference and the run-time parameters.
+pub struct Setup<'a> {
+    /// `x+ = plant(x, u)` over one control period (the hand-written model, integrated finely).
+    pub plant: &'a PlantStep,
+    /// The reference row (the goal) at every stage.
+    pub goal: &'a [f64],
+    /// The input reference.
+    pub input_reference: &'a [f64],
+    /// The scalar run-time parameters.
+    pub params: &'a [f64],
+}
+
+/// Runs `controller` against the plant from `start` for `periods` periods.
+pub fn closed_loop<C: Model + Controller<f64>>(
+    controller: &mut C,
+    setup: &Setup,
+    start: &[f64],
+    periods: usize,
+) -> Result<Trajectory, SolveError> {
+    let d = C::DESCRIPTION;
+    let track: Vec<f64> = (0..d.prediction)
+        .flat_map(|_| setup.goal.iter().copied())
+        .collect();
+    let mut z = vec![0.0; d.inputs.len() * d.control + d.slacks()];
+    let mut x = start.to_vec();
+    let mut previous = setup.input_reference.to_vec();
+    let mut out = Trajectory::default();
+    for _ in 0..periods {
+        let args = Arguments {
+            state: &x,
+            track: &track,
+            input_reference: setup.input_reference,
+            previous_input: &previous,
+            params: setup.params,
+            arrays: &[],
+        };
+        controller.solve_flat(&args, &mut z)?;
+        let u = z[..d.inputs.len()].to_vec();
+        out.states.push(x.clone());
+        x = (setup.plant)(&x, &u);
+        previous.clone_from(&u);
+        out.inputs.push(u);
+    }
+    out.states.push(x);
+    Ok(out)
+}
+
+/// Plant integration steps per control period.
+pub const PLANT_STEPS: usize = 50;
+
+/// The differential-drive robot.
+pub mod diff_drive {
+    include!("../specs/diff_drive.rs");
+
+    /// Wheel radius, wheel separation [m], wheel-speed limit [rad/s].
+    pub const RADIUS: f64 = 0.05;
+    /// Wheel separation [m].
+    pub const TRACK: f64 = 0.30;
+    /// Wheel-speed limit [rad/s].
+    pub const W_MAX: f64 = 10.0;
+
+    /// The hand-written kinematics: `(x, y, theta)' ` under wheel speeds `(wl, wr)`.
+    pub fn derivative(s: &[f64; 3], w: &[f64; 2]) -> [f64; 3] {
+        let v = RADIUS * (w[0] + w[1]) / 2.0;
+        let omega = RADIUS * (w[1] - w[0]) / TRACK;
+        [v * s[2].cos(), v * s[2].sin(), omega]
+    }
+
+    /// Control period [s].
+    pub const PERIOD: f64 = 0.1;
+    /// Start pose.
+    pub const START: [f64; 3] = [0.0, 0.0, 0.0];
+    /// Goal pose `(x, y, theta)`: 2 m ahead, 1 m to the left, facing ahead again.
+    pub const GOAL: [f64; 3] = [2.0, 1.0, 0.0];
+
+    /// One period of the plant.
+    pub fn plant(x: &[f64], w: &[f64]) -> Vec<f64> {
+        let (x, w) = ([x[0], x[1], x[2]], [w[0], w[1]]);
+        crate::rk4(|s| derivative(s, &w), &x, PERIOD, crate::PLANT_STEPS).to_vec()
+    }
+
+    /// The closed loop from [`START`] to [`GOAL`].
+    pub fn run(periods: usize) -> Result<crate::Trajectory, ::mpc_runtime::mpc::SolveError> {
+        let setup = crate::Setup {
+            plant: &plant,
+            goal: &GOAL,
+            input_reference: &[0.0; 2],
+            params: &[],
+        };
+        crate::closed_loop(&mut DiffDrive::new(), &setup, &START, periods)
+    }
+}
+
+/// The surface vessel.
+pub mod vessel {
+    include!("../specs/vessel.rs");
+
+    /// Mass with added mass in surge, sway, yaw [kg, kg, kg m^2].
+    pub const M: [f64; 3] = [25.8, 33.8, 2.76];
+    /// Linear damping in surge, sway, yaw.
+    pub const D: [f64; 3] = [2.0, 7.0, 1.9];
+
+    /// The hand-written model: `eta' = R(psi) nu + current`, `M nu' + C(nu) nu + D nu = tau`
+    /// with `tau = (tau_u, 0, tau_r)`, written in matrix form.
+    pub fn derivative(s: &[f64; 6], tau: &[f64; 2], current: &[f64; 2]) -> [f64; 6] {
+        let [_, _, psi, u, v, r] = *s;
+        let (c, sn) = (psi.cos(), psi.sin());
+        // C(nu) nu for diagonal M: (-m22 v r, m11 u r, (m22 - m11) u v).
+        let coriolis = [-M[1] * v * r, M[0] * u * r, (M[1] - M[0]) * u * v];
+        let force = [tau[0], 0.0, tau[1]];
+        let nu = [u, v, r];
+        let accel: [f64; 3] =
+            std::array::from_fn(|i| (force[i] - coriolis[i] - D[i] * nu[i]) / M[i]);
+        [
+            c * u - sn * v + current[0],
+            sn * u + c * v + current[1],
+            r,
+            accel[0],
+            accel[1],
+            accel[2],
+        ]
+    }
+
+    /// Control period [s].
+    pub const PERIOD: f64 = 0.2;
+    /// Start: at rest at the origin, heading north.
+    pub const START: [f64; 6] = [0.0; 6];
+    /// Goal position `(x, y)`.
+    pub const GOAL: [f64; 2] = [10.0, 5.0];
+    /// The current of the closed loop [m/s].
+    pub const CURRENT: [f64; 2] = [0.1, -0.05];
+
+    /// One period of the plant in [`CURRENT`].
+    pub fn plant(x: &[f64], tau: &[f64]) -> Vec<f64> {
+        let x: [f64; 6] = std::array::from_fn(|i| x[i]);
+        let tau = [tau[0], tau[1]];
+        crate::rk4(
+            |s| derivative(s, &tau, &CURRENT),
+            &x,
+            PERIOD,
+            crate::PLANT_STEPS,
+        )
+        .to_vec()
+    }
+
+    /// The closed loop from [`START`] to [`GOAL`] in [`CURRENT`].
+    pub fn run(periods: usize) -> Result<crate::Trajectory, ::mpc_runtime::mpc::SolveError> {
+        let setup = crate::Setup {
+            plant: &plant,
+            goal: &GOAL,
+            input_reference: &[0.0; 2],
+            params: &CURRENT,
+        };
+        crate::closed_loop(&mut Vessel::new(), &setup, &START, periods)
+    }
+}
+
+/// The planar quadrotor.
+pub mod quadrotor {
+    include!("../specs/quadrotor.rs");
+
+    /// Mass [kg], roll inertia [kg m^2], rotor arm [m], gravity [m/s^2], thrust limit [N].
+    pub const MASS: f64 = 0.5;
+    /// Roll inertia [kg m^2].
+    pub const INERTIA: f64 = 0.004;
+    /// Rotor arm [m].
+    pub const ARM: f64 = 0.15;
+    /// Gravity [m/s^2].
+    pub const G: f64 = 9.81;
+    /// Thrust limit per rotor [N].
+    pub const T_MAX: f64 = 4.0;
+
+    /// The hand-written model: thrust along the body's z axis, rolled by `phi`.
+    pub fn derivative(s: &[f64; 6], t: &[f64; 2]) -> [f64; 6] {
+        let [_, _, phi, vy, vz, omega] = *s;
+        let total = t[0] + t[1];
+        [
+            vy,
+            vz,
+            omega,
+            -total * phi.sin() / MASS,
+            total * phi.cos() / MASS - G,
+            ARM * (t[0] - t[1]) / INERTIA,
+        ]
+    }
+
+    /// Each rotor's thrust at hover.
+    pub const HOVER: f64 = MASS * G / 2.0;
+
+    /// Control period [s].
+    pub const PERIOD: f64 = 0.05;
+    /// Start: hovering at the origin.
+    pub const START: [f64; 6] = [0.0; 6];
+    /// Goal: hovering 1 m to the side and 1 m up, level.
+    pub const GOAL: [f64; 6] = [1.0, 1.0, 0.0, 0.0, 0.0, 0.0];
+
+    /// One period of the plant.
+    pub fn plant(x: &[f64], t: &[f64]) -> Vec<f64> {
+        let x: [f64; 6] = std::array::from_fn(|i| x[i]);
+        let t = [t[0], t[1]];
+        crate::rk4(|s| derivative(s, &t), &x, PERIOD, crate::PLANT_STEPS).to_vec()
+    }
+
+    /// The closed loop from [`START`] to [`GOAL`], the hover thrust as input reference.
+    pub fn run(periods: usize) -> Result<crate::Trajectory, ::mpc_runtime::mpc::SolveError> {
+        let setup = crate::Setup {
+            plant: &plant,
+            goal: &GOAL,
+            input_reference: &[HOVER; 2],
+            params: &[],
+        };
+        crate::closed_loop(&mut Quadrotor::new(), &setup, &START, periods)
+    }
+}
+
+/// The mass-spring-damper.
+pub mod mass_spring_damper {
+    include!("../specs/mass_spring_damper.rs");
+
+    /// Mass [kg], stiffness [N/m], damping [N s/m], force limit [N].
+    pub const MASS: f64 = 1.0;
+    /// Stiffness [N/m].
+    pub const K: f64 = 4.0;
+    /// Damping [N s/m].
+    pub const C: f64 = 0.8;
+    /// Force limit [N].
+    pub const F_MAX: f64 = 3.0;
+
+    /// The hand-written model.
+    pub fn derivative(s: &[f64; 2], f: &[f64; 1]) -> [f64; 2] {
+        [s[1], (f[0] - K * s[0] - C * s[1]) / MASS]
+    }
+
+    /// Control period [s].
+    pub const PERIOD: f64 = 0.05;
+    /// Start: at rest at the spring's rest length.
+    pub const START: [f64; 2] = [0.0, 0.0];
+    /// Goal: held 0.5 m out (2 N against the spring), at rest.
+    pub const GOAL: [f64; 2] = [0.5, 0.0];
+
+    /// One period of the plant.
+    pub fn plant(x: &[f64], f: &[f64]) -> Vec<f64> {
+        let (x, f) = ([x[0], x[1]], [f[0]]);
+        crate::rk4(|s| derivative(s, &f), &x, PERIOD, crate::PLANT_STEPS).to_vec()
+    }
+
+    /// The closed loop from [`START`] to [`GOAL`].
+    pub fn run(periods: usize) -> Result<crate::Trajectory, ::mpc_runtime::mpc::SolveError> {
+        let setup = crate::Setup {
+            plant: &plant,
+            goal: &GOAL,
+            input_reference: &[0.0],
+            params: &[],
+        };
+        crate::closed_loop(&mut MassSpringDamper::new(), &setup, &START, periods)
+    }
+}
