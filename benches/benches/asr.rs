@@ -30,9 +30,9 @@ use optimization_engine::panoc::{PANOCCache, PANOCOptimizer};
 /// Periods recorded per scenario (A, then B).
 const RECORDED: usize = 300;
 
-/// PANOC's tolerance on its fixed-point residual: small enough that every replayed solve
-/// lands within 1e-6 of the generated answer (checked when the data is recorded).
-const PANOC_TOLERANCE: f64 = 1e-9;
+/// PANOC's tolerances on its fixed-point residual, loosest first: the benchmark uses the
+/// loosest with which every replayed solve lands within 1e-6 of the generated answer.
+const PANOC_TOLERANCES: [f64; 6] = [1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10];
 
 fn periods() -> Vec<Period> {
     let mut v = record(&Scenario::a(), RECORDED);
@@ -134,21 +134,27 @@ fn replanner_step(c: &mut Criterion) {
             / n,
     );
     let gradient_of = RefCell::new(AsrReplanner::new());
-    let mut cache = PANOCCache::new(AsrReplanner::MOVES, PANOC_TOLERANCE, 5);
-    // PANOC reaches the generated optimum on every replayed solve.
-    let worst = periods
+    // The loosest tolerance at which PANOC reaches the generated optimum on every solve.
+    let worst_at = |tolerance: f64| {
+        let mut cache = PANOCCache::new(AsrReplanner::MOVES, tolerance, 5);
+        periods
+            .iter()
+            .map(|p| {
+                let u = panoc(p, &gradient_of, &mut cache);
+                let m = p.replan.step.moves;
+                (u[0] - m[0].r).abs().max((u[1] - m[1].r).abs())
+            })
+            .fold(0.0f64, f64::max)
+    };
+    let (tolerance, worst) = PANOC_TOLERANCES
         .iter()
-        .map(|p| {
-            let u = panoc(p, &gradient_of, &mut cache);
-            let m = p.replan.step.moves;
-            (u[0] - m[0].r).abs().max((u[1] - m[1].r).abs())
-        })
-        .fold(0.0f64, f64::max);
-    eprintln!("replanner_step: PANOC's worst distance to the generated answer {worst:.1e}");
-    assert!(
-        worst <= 1e-6,
-        "PANOC at tolerance {PANOC_TOLERANCE:e} misses by {worst:e}"
+        .map(|t| (*t, worst_at(*t)))
+        .find(|(_, worst)| *worst <= 1e-6)
+        .expect("PANOC reaches the generated optimum at some tolerance");
+    eprintln!(
+        "replanner_step: PANOC at tolerance {tolerance:e}, worst distance to the generated answer {worst:.1e}"
     );
+    let mut cache = PANOCCache::new(AsrReplanner::MOVES, tolerance, 5);
     let mut g = c.benchmark_group("replanner_step");
     let mut replanner = Box::new(AsrReplanner::new());
     let mut k = 0;

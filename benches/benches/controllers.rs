@@ -1,6 +1,8 @@
 //! Generated controllers against the generic path (the witness: the same step built
-//! uncondensed from the run-time description and solved by Clarabel), and the two forms of
-//! the condensing code (unrolled, looped) on the largest instance.
+//! uncondensed from the run-time description and solved by Clarabel): the unicycle and the
+//! ASR tracker sketch (each also in the other form of the condensing code, unrolled or
+//! looped), and the other vehicles of `mpc-vehicles`, their data recorded in closed loops
+//! with their hand-written plants.
 //!
 //! Each group replays `STEPS` consecutive steps of a closed loop (the model as the plant,
 //! the reference moving along a line), so warm starts meet realistic, changing problems.
@@ -10,7 +12,9 @@ use std::hint::black_box;
 use criterion::{Criterion, criterion_group, criterion_main};
 use mpc_generated::asr_tracker::*;
 use mpc_generated::unicycle::*;
+use mpc_runtime::mpc::{Arguments, Controller, Model};
 use mpc_runtime::reference::mpc::{StepData, solve as witness};
+use mpc_vehicles::{Setup, closed_loop};
 
 /// Closed-loop steps replayed per group.
 const STEPS: usize = 500;
@@ -217,10 +221,130 @@ fn unicycle(c: &mut Criterion) {
     g.finish();
 }
 
+/// One vehicle's group: closed loops from `starts` (the hand-written plant, `periods`
+/// each) recorded, then every step replayed in order with its recorded starting moves,
+/// `generated` against `generic_clarabel` on identical data.
+fn vehicle<C: Model + Controller<f64> + Default>(
+    c: &mut Criterion,
+    group: &str,
+    setup: &Setup,
+    starts: &[Vec<f64>],
+    periods: usize,
+) {
+    let d = C::DESCRIPTION;
+    let (nu, nc) = (d.inputs.len(), d.control);
+    let mut steps: Vec<StepData> = Vec::new();
+    for start in starts {
+        let t = closed_loop(&mut C::default(), setup, start, periods).expect("the loop solves");
+        for k in 0..periods {
+            let previous = |v: &Vec<Vec<f64>>, fallback: Vec<f64>| {
+                k.checked_sub(1).map_or(fallback, |j| v[j].clone())
+            };
+            let moves = previous(&t.moves, vec![0.0; nu * nc]);
+            steps.push(StepData {
+                state: t.states[k].clone(),
+                track: vec![setup.goal.to_vec(); d.prediction],
+                input_reference: setup.input_reference.to_vec(),
+                previous_input: previous(&t.inputs, setup.input_reference.to_vec()),
+                params: setup.params.to_vec(),
+                previous_moves: moves.chunks(nu).map(|m| m.to_vec()).collect(),
+                arrays: vec![],
+            });
+        }
+    }
+    let flat: Vec<(Vec<f64>, Vec<f64>)> = steps
+        .iter()
+        .map(|s| {
+            (
+                s.track.iter().flatten().copied().collect(),
+                s.previous_moves.iter().flatten().copied().collect(),
+            )
+        })
+        .collect();
+    let mut g = c.benchmark_group(group);
+    let mut ctl = Box::new(C::default());
+    let mut z = vec![0.0; nu * nc + d.slacks()];
+    let mut k = 0;
+    g.bench_function("generated", |b| {
+        b.iter(|| {
+            k = (k + 1) % steps.len();
+            let (s, (track, moves)) = (&steps[k], &flat[k]);
+            ctl.set_moves_flat(moves).expect("the moves fit");
+            let args = Arguments {
+                state: black_box(&s.state),
+                track: black_box(track),
+                input_reference: &s.input_reference,
+                previous_input: &s.previous_input,
+                params: &s.params,
+                arrays: &[],
+            };
+            ctl.solve_flat(&args, &mut z).map(|o| o.objective)
+        })
+    });
+    g.bench_function("generic_clarabel", |b| {
+        b.iter(|| {
+            k = (k + 1) % steps.len();
+            witness::<C>(black_box(&steps[k])).z[0]
+        })
+    });
+    g.finish();
+}
+
+/// Starts around `start`: `count` of them, each coordinate moved by up to `spread`.
+fn starts(start: &[f64], spread: &[f64], count: usize) -> Vec<Vec<f64>> {
+    (0..count)
+        .map(|j| {
+            let t = j as f64 / count as f64;
+            start
+                .iter()
+                .zip(spread)
+                .enumerate()
+                .map(|(i, (x, s))| x + s * (std::f64::consts::TAU * t + i as f64).sin())
+                .collect()
+        })
+        .collect()
+}
+
+fn vehicles(c: &mut Criterion) {
+    use mpc_vehicles::{diff_drive, mass_spring_damper, quadrotor, vessel};
+    let setup = Setup {
+        plant: &diff_drive::plant,
+        goal: &diff_drive::GOAL,
+        input_reference: &[0.0; 2],
+        params: &[],
+    };
+    let s = starts(&diff_drive::START, &[0.5, 0.5, 0.5], 5);
+    vehicle::<diff_drive::DiffDrive>(c, "diff_drive_step", &setup, &s, 100);
+    let setup = Setup {
+        plant: &vessel::plant,
+        goal: &vessel::GOAL,
+        input_reference: &[0.0; 2],
+        params: &vessel::CURRENT,
+    };
+    let s = starts(&vessel::START, &[2.0, 2.0, 1.0, 0.2, 0.0, 0.0], 5);
+    vehicle::<vessel::Vessel>(c, "vessel_step", &setup, &s, 100);
+    let setup = Setup {
+        plant: &quadrotor::plant,
+        goal: &quadrotor::GOAL,
+        input_reference: &[quadrotor::HOVER; 2],
+        params: &[],
+    };
+    let s = starts(&quadrotor::START, &[0.5, 0.5, 0.1, 0.2, 0.2, 0.0], 5);
+    vehicle::<quadrotor::Quadrotor>(c, "quadrotor_step", &setup, &s, 100);
+    let setup = Setup {
+        plant: &mass_spring_damper::plant,
+        goal: &mass_spring_damper::GOAL,
+        input_reference: &[0.0],
+        params: &[],
+    };
+    let s = starts(&mass_spring_damper::START, &[0.5, 0.5], 5);
+    vehicle::<mass_spring_damper::MassSpringDamper>(c, "mass_spring_damper_step", &setup, &s, 100);
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default()
         .measurement_time(std::time::Duration::from_secs(5));
-    targets = asr_tracker, unicycle
+    targets = asr_tracker, unicycle, vehicles
 }
 criterion_main!(benches);

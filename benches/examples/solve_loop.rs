@@ -1,6 +1,7 @@
 //! Runs `count` closed-loop steps of one controller, for instruction counts under valgrind:
 //! `valgrind --tool=callgrind target/release/examples/solve_loop <controller> <count>`, with
-//! `<controller>` one of `unicycle`, `unicycle_looped`, `asr`, `asr_unrolled`. The difference
+//! `<controller>` one of `unicycle`, `unicycle_looped`, `asr`, `asr_unrolled`, `replanner`
+//! (the ASR re-planner on scenario A's recorded solves). The difference
 //! between two counts divided by the difference in steps is the cost of one step, free of
 //! the machine's timing noise.
 
@@ -106,6 +107,19 @@ fn main() {
             },
             &mut *Box::new(AsrTrackerUnrolled::new()),
         ),
+        "replanner" => {
+            // The ASR re-planner's solves of scenario A's first periods, replayed.
+            let periods = mpc_tests::asr::record(&asr_models::scenario::Scenario::a(), 200);
+            let mut c = asr_models::controllers::AsrReplanner::new();
+            (0..count)
+                .map(|k| {
+                    let r = &periods[k % periods.len()].replan;
+                    c.set_moves(&r.previous_moves);
+                    c.solve(&r.state, &r.reference, &r.params)
+                        .map_or(0.0, |s| s.input.r)
+                })
+                .sum()
+        }
         other => panic!("unknown controller {other}"),
     };
     println!("{which}: {count} steps, sum of first inputs {sum}");

@@ -41,6 +41,8 @@ pub struct Trajectory {
     pub states: Vec<Vec<f64>>,
     /// The inputs applied.
     pub inputs: Vec<Vec<f64>>,
+    /// Each solve's moves, flat (the next solve's starting point, shifted).
+    pub moves: Vec<Vec<f64>>,
 }
 
 /// A plant over one control period: the next state from the state and the input.
@@ -85,6 +87,7 @@ pub fn closed_loop<C: Model + Controller<f64>>(
         };
         controller.solve_flat(&args, &mut z)?;
         let u = z[..d.inputs.len()].to_vec();
+        out.moves.push(z[..d.inputs.len() * d.control].to_vec());
         out.states.push(x.clone());
         x = (setup.plant)(&x, &u);
         previous.clone_from(&u);
