@@ -5,7 +5,7 @@ use serde::Serialize;
 
 use crate::scenario::Scenario;
 use crate::two_layer::Run;
-use crate::two_layer::at_thrust_limit;
+use crate::two_layer::{Source, at_thrust_limit};
 
 /// Median, 99th percentile and largest of a sample.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
@@ -62,6 +62,9 @@ pub struct Summary {
     pub soft_limit_violations: usize,
     /// Thrusts the loop changed after the tracker (0: the QP holds the limits).
     pub clamps: usize,
+    /// Periods in which the re-planner's and the tracker's output came from a fallback:
+    /// `[[re-planner shifted, re-planner safe], [tracker shifted, tracker safe]]`.
+    pub fallbacks: [[usize; 2]; 2],
     /// Sign changes of the heading rate larger than 0.05 rad/s within 1 m of an obstacle.
     pub heading_oscillation: usize,
     /// Re-planner and tracker solve times [s].
@@ -111,6 +114,14 @@ impl Summary {
                 .filter(|r| r.state[3].abs() > scenario.u_max || r.state[4].abs() > scenario.r_max)
                 .count(),
             clamps: run.clamps,
+            fallbacks: [0, 1].map(|layer| {
+                [Source::Shifted, Source::Safe].map(|kind| {
+                    run.records
+                        .iter()
+                        .filter(|r| r.sources[layer] == kind)
+                        .count()
+                })
+            }),
             heading_oscillation,
             solve_time: [layer(&|r| r.solve_time[0]), layer(&|r| r.solve_time[1])],
             iterations: [
@@ -122,7 +133,7 @@ impl Summary {
 
     /// The header of [`Summary::markdown_row`].
     pub fn markdown_header() -> &'static str {
-        "| scenario | S_obs | reached end | min clearance [m] | RMS / max error [m] | max thrust [N] | periods at a thrust limit (longest run) | soft-limit violations | clamps | heading oscillation | re-planner time median / p99 / max [us] | tracker time median / p99 / max [us] | re-planner iterations median / max |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+        "| scenario | S_obs | reached end | min clearance [m] | RMS / max error [m] | max thrust [N] | periods at a thrust limit (longest run) | soft-limit violations | clamps | fallbacks (re-planner, tracker) | heading oscillation | re-planner time median / p99 / max [us] | tracker time median / p99 / max [us] | re-planner iterations median / max |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
     }
 
     /// One Markdown table row.
@@ -141,7 +152,7 @@ impl Summary {
             .map(|c| format!("{c:.3}"))
             .collect();
         format!(
-            "| {} | {} | {} | {} | {:.3} / {:.3} | {:.3} | {} ({}) | {} | {} | {} | {} | {} | {:.0} / {:.0} |",
+            "| {} | {} | {} | {} | {:.3} / {:.3} | {:.3} | {} ({}) | {} | {} | {} | {} | {} | {} | {:.0} / {:.0} |",
             self.scenario,
             self.s_obs,
             if self.reached_end { "yes" } else { "no" },
@@ -153,6 +164,7 @@ impl Summary {
             self.longest_at_thrust_limit,
             self.soft_limit_violations,
             self.clamps,
+            fallbacks(&self.fallbacks),
             self.heading_oscillation,
             us(&self.solve_time[0]),
             us(&self.solve_time[1]),
@@ -162,16 +174,27 @@ impl Summary {
     }
 }
 
+/// Fallback counts as `none` or `re-planner s shifted + t safe, tracker ...`.
+fn fallbacks(f: &[[usize; 2]; 2]) -> String {
+    if f.iter().flatten().all(|n| *n == 0) {
+        return "none".into();
+    }
+    format!(
+        "{} + {}, {} + {} (shifted + safe)",
+        f[0][0], f[0][1], f[1][0], f[1][1]
+    )
+}
+
 /// The run as CSV: time, state, start point, local plan, thrusts, errors, per-layer
 /// iterations and solve times.
 pub fn csv(run: &Run) -> String {
     let mut out = String::from(
-        "time,x,y,theta,u,r,start_x,start_y,plan_x,plan_y,plan_theta,f1,f2,f3,f4,path_error,replanner_iterations,tracker_iterations,replanner_time,tracker_time\n",
+        "time,x,y,theta,u,r,start_x,start_y,plan_x,plan_y,plan_theta,f1,f2,f3,f4,path_error,replanner_iterations,tracker_iterations,replanner_time,tracker_time,replanner_source,tracker_source\n",
     );
     for r in &run.records {
         let s = &r.state;
         out.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:?},{:?}\n",
             r.time,
             s[0],
             s[1],
@@ -191,7 +214,9 @@ pub fn csv(run: &Run) -> String {
             r.iterations[0],
             r.iterations[1],
             r.solve_time[0],
-            r.solve_time[1]
+            r.solve_time[1],
+            r.sources[0],
+            r.sources[1]
         ));
     }
     out

@@ -64,6 +64,8 @@ pub struct Record {
     pub tracker_converged: bool,
     /// How far the tracker's raw QP thrusts lay outside [-3, 3] N (its `bound_projection`).
     pub bound_projection: f64,
+    /// Where the re-planner's and the tracker's outputs came from.
+    pub sources: [Source; 2],
 }
 
 /// A whole run.
@@ -173,7 +175,29 @@ pub struct TwoLayer {
     pub last_replan: Option<ReplannerSolve>,
     /// The last period's tracker solve.
     pub last_track: Option<TrackerSolve>,
+    /// The last trusted local plan (`HORIZON + 1` poses from the robot) and the periods
+    /// since it was made.
+    plan: Option<(Vec<[f64; 3]>, usize)>,
+    /// The last trusted thrust moves and the periods since they were computed.
+    thrusts: Option<([[f64; 4]; 2], usize)>,
 }
+
+/// Where a layer's output came from in a period.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub enum Source {
+    /// This period's solve, trusted.
+    #[default]
+    Solved,
+    /// The solve failed or was not to be trusted: the last trusted plan, shifted by the
+    /// periods since it was made.
+    Shifted,
+    /// That plan was exhausted too: the safe output (the re-planner: hold the robot's pose;
+    /// the tracker: no thrust, the damping stops the robot).
+    Safe,
+}
+
+/// A capped solve whose scaled KKT residual exceeds this is not trusted.
+pub const TRUSTED_RESIDUAL: f64 = 1e-3;
 
 impl TwoLayer {
     /// Both controllers fresh, the start point at the path's beginning.
@@ -186,6 +210,8 @@ impl TwoLayer {
             previous_thrust: [0.0; 4],
             last_replan: None,
             last_track: None,
+            plan: None,
+            thrusts: None,
         }
     }
 
@@ -199,6 +225,8 @@ impl TwoLayer {
         self.previous_thrust = [0.0; 4];
         self.last_replan = None;
         self.last_track = None;
+        self.plan = None;
+        self.thrusts = None;
     }
 
     /// The tracker (its last QP: [`AsrTrackerRti::qp`]).
@@ -227,14 +255,14 @@ impl TwoLayer {
         self.s_start
     }
 
-    /// The re-planner's moves from `state`, rolled out over the tracker's horizon, with its
-    /// SQP iterations and whether it converged.
+    /// The re-planner's moves from `state`, rolled out over the tracker's horizon, and its
+    /// step.
     fn replan(
         &mut self,
         scenario: &Scenario,
         state: &[f64; 5],
         s0: f64,
-    ) -> Result<(Vec<[f64; 3]>, usize, bool), SolveError> {
+    ) -> Result<(Vec<[f64; 3]>, AsrReplannerStep), SolveError> {
         // The re-planner's reference: the path from the start point at the surge speed.
         let track = std::array::from_fn(|k| {
             let s = s0 + scenario.speed * T * (k + 1) as f64;
@@ -287,30 +315,44 @@ impl TwoLayer {
                 &[scenario.speed, scenario.s_obs],
             ));
         }
-        Ok((rollout, plan.iterations, plan.status == Status::Converged))
+        Ok((rollout, plan))
     }
 
     /// One period: plan locally (the re-planner, or the APF baseline), hand over, track.
+    /// A layer that fails (an error, or a capped solve with a residual above
+    /// [`TRUSTED_RESIDUAL`]) is replaced by its last trusted output shifted, then by a safe
+    /// one; the record says which. `Err` only for a scenario the layers cannot take (more
+    /// obstacles than the re-planner's capacity).
     pub fn step(&mut self, scenario: &Scenario, state: &[f64; 5]) -> Result<Record, SolveError> {
         let p = [state[0], state[1]];
         let s0 = self.start_point(scenario, p);
+        let pose = [state[0], state[1], state[2]];
+        let steps = AsrTrackerRti::HORIZON;
         let clock = Instant::now();
         self.last_replan = None;
-        let (rollout, replanner_iterations, replanner_converged) = match &scenario.planner {
-            Planner::Mpc => self.replan(scenario, state, s0)?,
-            Planner::Apf(apf) => (
-                apf.rollout(
-                    scenario,
-                    s0,
-                    [state[0], state[1], state[2]],
-                    AsrTrackerRti::HORIZON,
-                    T,
-                ),
-                0,
-                true,
-            ),
+        let planned = match &scenario.planner {
+            Planner::Mpc => match self.replan(scenario, state, s0) {
+                Ok((rollout, step)) => {
+                    let trusted =
+                        step.status == Status::Converged || step.kkt_residual <= TRUSTED_RESIDUAL;
+                    trusted.then_some((rollout, step.iterations, step.status == Status::Converged))
+                }
+                Err(SolveError::Dimensions) => return Err(SolveError::Dimensions),
+                Err(_) => None,
+            },
+            Planner::Apf(apf) => Some((apf.rollout(scenario, s0, pose, steps, T), 0, true)),
         };
         let replan_time = clock.elapsed().as_secs_f64();
+        let (rollout, replanner_iterations, replanner_converged, replanner_source) = match planned {
+            Some((rollout, iterations, converged)) => {
+                self.plan = Some((rollout.clone(), 0));
+                (rollout, iterations, converged, Source::Solved)
+            }
+            None => {
+                let (rollout, source) = self.fallback_plan(pose);
+                (rollout, 0, false, source)
+            }
+        };
         // Hand-over: the local plan over the tracker's horizon, fitted.
         let fitted: Vec<Vec<f64>> = (0..3)
             .map(|i| quintic_fit(&rollout.iter().map(|x| x[i]).collect::<Vec<_>>()))
@@ -329,18 +371,38 @@ impl TwoLayer {
         };
         let previous_moves = self.tracker.moves();
         let clock = Instant::now();
-        let step = self
+        let solved = self
             .tracker
-            .solve(&tracker_state, &tracker_reference, &tracker_params)?;
+            .solve(&tracker_state, &tracker_reference, &tracker_params);
         let track_time = clock.elapsed().as_secs_f64();
-        self.last_track = Some(Solved {
-            state: tracker_state,
-            reference: tracker_reference,
-            params: tracker_params,
-            previous_moves,
-            step,
+        self.last_track = None;
+        let trusted = solved.ok().filter(|step| {
+            step.status == Status::Converged || step.kkt_residual <= TRUSTED_RESIDUAL
         });
-        let thrust = step.input.to_array();
+        let (thrust, qp_iterations, tracker_converged, bound_projection, tracker_source) =
+            match trusted {
+                Some(step) => {
+                    self.last_track = Some(Solved {
+                        state: tracker_state,
+                        reference: tracker_reference,
+                        params: tracker_params,
+                        previous_moves,
+                        step,
+                    });
+                    self.thrusts = Some((step.moves.map(|m| m.to_array()), 0));
+                    (
+                        step.input.to_array(),
+                        step.qp_iterations,
+                        step.status == Status::Converged,
+                        step.bound_projection,
+                        Source::Solved,
+                    )
+                }
+                None => {
+                    let (thrust, source) = self.fallback_thrust();
+                    (thrust, 0, false, 0.0, source)
+                }
+            };
         self.previous_thrust = thrust;
         Ok(Record {
             time: 0.0,
@@ -349,12 +411,52 @@ impl TwoLayer {
             local_plan,
             thrust,
             path_error: scenario.path.closest(p).0,
-            iterations: [replanner_iterations, step.qp_iterations],
+            iterations: [replanner_iterations, qp_iterations],
             solve_time: [replan_time, track_time],
             replanner_converged,
-            tracker_converged: step.status == Status::Converged,
-            bound_projection: step.bound_projection,
+            tracker_converged,
+            bound_projection,
+            sources: [replanner_source, tracker_source],
         })
+    }
+
+    /// The last trusted local plan advanced by one more period (its last pose held), while
+    /// it lasts; then the safe plan: hold `pose`.
+    fn fallback_plan(&mut self, pose: [f64; 3]) -> (Vec<[f64; 3]>, Source) {
+        let steps = AsrTrackerRti::HORIZON;
+        match &mut self.plan {
+            Some((plan, age)) if *age + 1 < steps => {
+                *age += 1;
+                let at = |k: usize| plan[(k + *age).min(steps)];
+                ((0..=steps).map(at).collect(), Source::Shifted)
+            }
+            _ => {
+                self.plan = None;
+                // A pose that is not finite leaves the tracker without a state to solve
+                // from too: its own fallback applies, whatever this plan says.
+                let hold = if pose.iter().all(|v| v.is_finite()) {
+                    pose
+                } else {
+                    [0.0; 3]
+                };
+                (vec![hold; steps + 1], Source::Safe)
+            }
+        }
+    }
+
+    /// The last trusted thrust moves advanced by one more period (the second move, held to
+    /// the horizon), while they last; then no thrust.
+    fn fallback_thrust(&mut self) -> ([f64; 4], Source) {
+        match &mut self.thrusts {
+            Some((moves, age)) if *age + 1 < AsrTrackerRti::HORIZON => {
+                *age += 1;
+                (moves[(*age).min(AsrTrackerRti::MOVES - 1)], Source::Shifted)
+            }
+            _ => {
+                self.thrusts = None;
+                ([0.0; 4], Source::Safe)
+            }
+        }
     }
 }
 
@@ -375,14 +477,26 @@ pub fn run_with(
     scenario: &Scenario,
     on_period: &mut dyn FnMut(usize, &TwoLayer),
 ) -> Result<Run, SolveError> {
+    run_measured(scenario, &mut |_, x| x, on_period)
+}
+
+/// [`run_with`], the layers given `measure(period, true state)` instead of the true state
+/// (noise, faults); the records keep the true state and its distance to the path.
+pub fn run_measured(
+    scenario: &Scenario,
+    measure: &mut dyn FnMut(usize, [f64; 5]) -> [f64; 5],
+    on_period: &mut dyn FnMut(usize, &TwoLayer),
+) -> Result<Run, SolveError> {
     let mut layers = TwoLayer::new();
     let mut plant = Plant::new(scenario.start);
     let mut records = Vec::new();
     let mut clamps = 0;
     let mut reached_end = false;
     for k in 0..periods(scenario) {
-        let mut record = layers.step(scenario, &plant.state)?;
+        let mut record = layers.step(scenario, &measure(k, plant.state))?;
         record.time = k as f64 * T;
+        record.state = plant.state;
+        record.path_error = scenario.path.closest([plant.state[0], plant.state[1]]).0;
         // The tracker's QP holds the thrust limits: nothing here clamps (counted, to prove it).
         let applied = record.thrust.map(|f| f.clamp(-F_MAX, F_MAX));
         clamps += usize::from(applied != record.thrust);

@@ -243,6 +243,7 @@ fn summary_metrics_count_what_they_say() {
         replanner_converged: true,
         tracker_converged: true,
         bound_projection: 0.0,
+        sources: Default::default(),
     };
     let run = Run {
         records: vec![
@@ -446,4 +447,52 @@ fn apf_oscillates_more_than_the_replanner_on_a() {
     );
     assert!(a.heading_oscillation > m.heading_oscillation);
     assert!(a.reached_end && a.min_clearance.iter().all(|c| *c > 0.0));
+}
+
+/// Sensor faults in scenario A: the measured state is NaN for 10 periods (both layers fall
+/// back on their shifted plans), then for 40 (the plans run out and the safe outputs take
+/// over: hold the pose, no thrust). The record says which, no thrust outside [-3, 3] N is
+/// applied, and the run recovers: it reaches the end without touching the obstacle.
+#[test]
+fn sensor_faults_fall_back_and_recover() {
+    use asr_models::scenario::Scenario;
+    use asr_models::summary::Summary;
+    use asr_models::two_layer::{Source, run_measured};
+    let faulty = |k: usize| (200..210).contains(&k) || (600..640).contains(&k);
+    let scenario = Scenario::a();
+    let result = run_measured(
+        &scenario,
+        &mut |k, x| if faulty(k) { [f64::NAN; 5] } else { x },
+        &mut |_, _| {},
+    )
+    .expect("the loop runs");
+    let sources = |range: std::ops::Range<usize>, layer: usize| -> Vec<Source> {
+        result.records[range]
+            .iter()
+            .map(|r| r.sources[layer])
+            .collect()
+    };
+    for layer in 0..2 {
+        assert!(
+            sources(200..210, layer)
+                .iter()
+                .all(|s| *s == Source::Shifted)
+        );
+        let long = sources(600..640, layer);
+        assert!(long[..19].iter().all(|s| *s == Source::Shifted), "{long:?}");
+        assert!(long[19..].iter().all(|s| *s == Source::Safe), "{long:?}");
+        assert_eq!(result.records[640].sources[layer], Source::Solved);
+    }
+    let summary = Summary::new(&scenario, &result);
+    assert_eq!(summary.fallbacks, [[29, 21], [29, 21]]);
+    let clearance = result.clearance(&scenario);
+    eprintln!(
+        "scenario A with sensor faults: fallbacks {:?}, reached end {}, clearance {clearance:?}, max thrust {:.3} N, RMS error {:.3} m",
+        summary.fallbacks,
+        result.reached_end,
+        result.max_thrust(),
+        summary.rms_error
+    );
+    assert!(result.reached_end && clearance.iter().all(|c| *c > 0.0));
+    assert!(result.max_thrust() <= F_MAX && result.clamps == 0);
 }
