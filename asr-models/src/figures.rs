@@ -296,3 +296,110 @@ pub fn sweep_figure(dir: &Path, rows: &[SweepRow]) -> Result<()> {
         &|a| sweep_chart(a, rows),
     )
 }
+
+/// Counts of `values` in `bins` equal bins over `[0, top]` (the last bin takes the rest).
+fn binned(values: &[f64], top: f64, bins: usize) -> Vec<(usize, usize)> {
+    let mut counts = vec![0; bins];
+    for v in values {
+        let k = ((v / top) * bins as f64)
+            .floor()
+            .clamp(0.0, (bins - 1) as f64) as usize;
+        counts[k] += 1;
+    }
+    counts.into_iter().enumerate().collect()
+}
+
+fn histogram_chart<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    title: &str,
+    unit: &str,
+    samples: &[(String, Vec<f64>)],
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    const BINS: usize = 30;
+    let top = samples
+        .iter()
+        .flat_map(|(_, v)| v.iter().copied())
+        .fold(0.0, f64::max)
+        .max(1e-12)
+        * 1.05;
+    let counts: Vec<Vec<(usize, usize)>> =
+        samples.iter().map(|(_, v)| binned(v, top, BINS)).collect();
+    let highest = counts
+        .iter()
+        .flatten()
+        .map(|c| c.1)
+        .max()
+        .unwrap_or(1)
+        .max(1);
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(45)
+        .build_cartesian_2d((0..BINS).into_segmented(), 0..highest + 1)?;
+    chart
+        .configure_mesh()
+        .x_desc(format!("{unit} (bins of {:.3})", top / BINS as f64))
+        .y_desc("runs")
+        .x_label_formatter(&|x| match x {
+            SegmentValue::Exact(k) | SegmentValue::CenterOf(k) => {
+                format!("{:.2}", top * *k as f64 / BINS as f64)
+            }
+            SegmentValue::Last => String::new(),
+        })
+        .draw()?;
+    let colours = [BLUE.mix(0.5), RED.mix(0.5)];
+    for (k, ((name, _), c)) in samples.iter().zip(&counts).enumerate() {
+        let colour = colours[k % 2];
+        chart
+            .draw_series(
+                Histogram::vertical(&chart)
+                    .style(colour.filled())
+                    .data(c.iter().copied()),
+            )?
+            .label(name.as_str())
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], colour.filled()));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
+    Ok(())
+}
+
+/// `robustness.{svg,png}`: per scenario, histograms of the runs' RMS error to the path and
+/// of their median tracker solve time.
+pub fn robustness_figure(
+    dir: &Path,
+    rms: &[(String, Vec<f64>)],
+    tracker_us: &[(String, Vec<f64>)],
+) -> Result<()> {
+    both(
+        &dir.join("robustness"),
+        (900, 800),
+        &|a| {
+            let halves = a.split_evenly((2, 1));
+            histogram_chart(&halves[0], "robustness: RMS error to the path", "m", rms)?;
+            histogram_chart(
+                &halves[1],
+                "robustness: median tracker solve time",
+                "us",
+                tracker_us,
+            )
+        },
+        &|a| {
+            let halves = a.split_evenly((2, 1));
+            histogram_chart(&halves[0], "robustness: RMS error to the path", "m", rms)?;
+            histogram_chart(
+                &halves[1],
+                "robustness: median tracker solve time",
+                "us",
+                tracker_us,
+            )
+        },
+    )
+}

@@ -7,9 +7,11 @@ use crate::scenario::Scenario;
 use crate::two_layer::Run;
 use crate::two_layer::{Source, at_thrust_limit};
 
-/// Median, 99th percentile and largest of a sample.
+/// Smallest, median, 99th percentile and largest of a sample.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct Spread {
+    /// Smallest.
+    pub min: f64,
     /// Median.
     pub median: f64,
     /// 99th percentile.
@@ -27,6 +29,7 @@ impl Spread {
         values.sort_by(f64::total_cmp);
         let at = |q: f64| values[((values.len() - 1) as f64 * q).round() as usize];
         Spread {
+            min: values[0],
             median: at(0.5),
             p99: at(0.99),
             max: values[values.len() - 1],

@@ -10,7 +10,7 @@ use mpc_runtime::mpc::{SolveError, Status};
 use crate::controllers::*;
 use crate::params::{F_MAX, ROBOT_RADIUS, T};
 use crate::path::unwrap_near;
-use crate::plant::Plant;
+use crate::plant::{Deviation, Plant};
 use crate::scenario::{Planner, Scenario};
 
 /// Degree of the hand-over fit.
@@ -487,8 +487,19 @@ pub fn run_measured(
     measure: &mut dyn FnMut(usize, [f64; 5]) -> [f64; 5],
     on_period: &mut dyn FnMut(usize, &TwoLayer),
 ) -> Result<Run, SolveError> {
+    run_off(scenario, &Deviation::default(), measure, on_period)
+}
+
+/// [`run_measured`] with a plant that deviates from the controllers' model by `deviation`.
+pub fn run_off(
+    scenario: &Scenario,
+    deviation: &Deviation,
+    measure: &mut dyn FnMut(usize, [f64; 5]) -> [f64; 5],
+    on_period: &mut dyn FnMut(usize, &TwoLayer),
+) -> Result<Run, SolveError> {
     let mut layers = TwoLayer::new();
     let mut plant = Plant::new(scenario.start);
+    plant.deviation = *deviation;
     let mut records = Vec::new();
     let mut clamps = 0;
     let mut reached_end = false;

@@ -264,6 +264,7 @@ fn summary_metrics_count_what_they_say() {
     assert_eq!(
         Spread::of(vec![3.0, 1.0, 2.0]),
         Spread {
+            min: 1.0,
             median: 2.0,
             p99: 3.0,
             max: 3.0
@@ -495,4 +496,81 @@ fn sensor_faults_fall_back_and_recover() {
     );
     assert!(result.reached_end && clearance.iter().all(|c| *c > 0.0));
     assert!(result.max_thrust() <= F_MAX && result.clamps == 0);
+}
+
+/// A small sample of `asr robustness` (the same draws as its first runs): with the plant's
+/// masses and damping off by up to 20%, a current of up to 0.05 m/s and noise on every
+/// measured state, no run touches an obstacle or violates a limit, and every run reaches
+/// the end.
+#[test]
+fn robustness_sample_has_no_collision_or_violation() {
+    use asr_models::robustness::{Report, Trial, run_trial};
+    use asr_models::scenario::Scenario;
+    for scenario in [Scenario::a(), Scenario::b()] {
+        let outcomes: Vec<_> = (0..3)
+            .map(|k| run_trial(&scenario, &Trial::draw(1, k)))
+            .collect();
+        let report = Report::new(&scenario.name, &outcomes);
+        eprintln!("{}", report.markdown_row());
+        for o in &outcomes {
+            eprintln!(
+                "  mass x{:.3}, damping x{:.3}, current {:.3?}: clearance {:?}, RMS error {:.3} m, fallbacks {}",
+                o.trial.deviation.mass,
+                o.trial.deviation.damping,
+                o.trial.deviation.current,
+                o.summary.min_clearance,
+                o.summary.rms_error,
+                o.fallbacks
+            );
+        }
+        assert_eq!(report.collisions, 0, "{}", report.markdown_row());
+        assert_eq!(report.runs_with_violations, 0, "{}", report.markdown_row());
+        assert_eq!(report.reached_end, report.runs, "{}", report.markdown_row());
+    }
+}
+
+/// Determinism: the same scenario gives bit-identical records (solve times aside) in two
+/// runs on two threads.
+#[test]
+fn runs_are_bit_identical_across_threads() {
+    use asr_models::scenario::Scenario;
+    use asr_models::two_layer::run;
+    let scenario = Scenario {
+        duration: 20.0,
+        ..Scenario::b()
+    };
+    let runs: Vec<_> = (0..2)
+        .map(|_| {
+            let s = scenario.clone();
+            std::thread::spawn(move || run(&s).expect("the loop runs"))
+        })
+        .map(|h| h.join().expect("the thread ends"))
+        .collect();
+    let strip = |r: &asr_models::two_layer::Run| {
+        r.records
+            .iter()
+            .map(|x| {
+                let mut x = *x;
+                x.solve_time = [0.0; 2];
+                x
+            })
+            .collect::<Vec<_>>()
+    };
+    let (a, b) = (strip(&runs[0]), strip(&runs[1]));
+    assert_eq!(a.len(), 400);
+    for (x, y) in a.iter().zip(&b) {
+        assert!(
+            x.state
+                .iter()
+                .zip(&y.state)
+                .all(|(p, q)| p.to_bits() == q.to_bits())
+                && x.thrust
+                    .iter()
+                    .zip(&y.thrust)
+                    .all(|(p, q)| p.to_bits() == q.to_bits()),
+            "period {}: {x:?} vs {y:?}",
+            x.time
+        );
+    }
+    assert_eq!(a, b);
 }

@@ -5,14 +5,15 @@
 //!
 //! `asr run A` (or `B`, `fast`, `far`, or a scenario file `path.toml`; `--apf` for the APF
 //! baseline), `asr all` (A, B, the fast and far-off runs, A and B with APF, and the sweep),
-//! `asr sweep` (scenario C: S_obs 10, 25, 50, 100, 200 on A and B); `--out DIR` (default
+//! `asr sweep` (scenario C: S_obs 10, 25, 50, 100, 200 on A and B), `asr robustness [--runs
+//! N] [--seed S]` (A and B with model error, current and noise); `--out DIR` (default
 //! `results`).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use asr_models::apf::Apf;
-use asr_models::figures::{comparison_figure, run_figures, sweep_figure};
+use asr_models::figures::{comparison_figure, robustness_figure, run_figures, sweep_figure};
 use asr_models::scenario::{Planner, Scenario};
 use asr_models::scenario_file;
 use asr_models::summary::{Summary, csv};
@@ -44,6 +45,16 @@ enum Command {
     All,
     /// The S_obs sweep (scenario C) on A and B.
     Sweep,
+    /// Robustness: many runs of A and B with the plant's masses and damping off by up to
+    /// 20%, a current of up to 0.05 m/s and noise on every measured state (in parallel).
+    Robustness {
+        /// Runs per scenario.
+        #[arg(long, default_value_t = 500)]
+        runs: usize,
+        /// Seed of the sample.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
 }
 
 fn sweep() -> Vec<Scenario> {
@@ -99,7 +110,70 @@ fn scenarios(command: &Command) -> Result<Vec<Scenario>, String> {
             v
         }
         Command::Sweep => sweep(),
+        Command::Robustness { .. } => vec![Scenario::a(), Scenario::b()],
     })
+}
+
+/// `runs` robustness runs of each scenario, in parallel, with one progress bar; writes
+/// `robustness.json`, `robustness.md` and the histograms, and returns the Markdown table.
+fn robustness(
+    scenarios: &[Scenario],
+    runs: usize,
+    seed: u64,
+    out: &std::path::Path,
+) -> Result<String, String> {
+    use asr_models::robustness::{Report, Trial, run_trial};
+    use rayon::prelude::*;
+    let bar = ProgressBar::new((runs * scenarios.len()) as u64);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "robustness [{bar:40}] {pos}/{len} runs ({elapsed}, {eta} left)",
+        )
+        .expect("a valid template")
+        .progress_chars("=> "),
+    );
+    let mut reports = Vec::new();
+    let mut rms = Vec::new();
+    let mut tracker_us = Vec::new();
+    let mut all = Vec::new();
+    for s in scenarios {
+        let outcomes: Vec<_> = (0..runs as u64)
+            .into_par_iter()
+            .map(|k| {
+                let o = run_trial(s, &Trial::draw(seed, k));
+                bar.inc(1);
+                o
+            })
+            .collect();
+        rms.push((
+            s.name.clone(),
+            outcomes.iter().map(|o| o.summary.rms_error).collect(),
+        ));
+        tracker_us.push((
+            s.name.clone(),
+            outcomes
+                .iter()
+                .map(|o| o.summary.solve_time[1].median * 1e6)
+                .collect(),
+        ));
+        reports.push(Report::new(&s.name, &outcomes));
+        all.push(outcomes);
+    }
+    bar.finish();
+    robustness_figure(out, &rms, &tracker_us).map_err(|e| format!("robustness figure: {e}"))?;
+    let mut markdown = format!("{}\n", Report::markdown_header());
+    for r in &reports {
+        markdown.push_str(&r.markdown_row());
+        markdown.push('\n');
+    }
+    let json = serde_json::to_string_pretty(&(&reports, &all)).expect("reports serialise");
+    for (name, text) in [
+        ("robustness.json", json),
+        ("robustness.md", markdown.clone()),
+    ] {
+        std::fs::write(out.join(name), text).map_err(|e| format!("{name}: {e}"))?;
+    }
+    Ok(markdown)
 }
 
 /// Runs `scenario` with a progress bar over its periods.
@@ -133,6 +207,9 @@ fn run(cli: Cli) -> Result<String, String> {
     let scenarios = scenarios(&cli.command)?;
     let out = &cli.out;
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    if let Command::Robustness { runs, seed } = cli.command {
+        return robustness(&scenarios, runs, seed, out);
+    }
     let mut summaries = Vec::new();
     let mut runs = Vec::new();
     for (k, s) in scenarios.iter().enumerate() {
