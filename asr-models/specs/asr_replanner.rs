@@ -2,17 +2,18 @@
 // the fixed surge u0 with the yaw rate as input in [-0.5, 0.5] rad/s, Euler T = 0.05 s,
 // Np = 15, Nc = 2, Q = diag(10, 10, 0.5), input weight 0.1, and the obstacle term
 // `S_obs * v / (clearance^2 + zeta)` for every obstacle, v = u0^2, with the smoothed
-// clearance to each obstacle's circumscribed circle (finite, pointing outward everywhere).
+// clearance to each obstacle's circumscribed circle (finite, pointing outward everywhere); the
+// estimated water current (cx, cy) carries the robot (0 in still water).
 mpc_macros::mpc! {
     /// The ASR's re-planner: bends the path around the obstacles.
     pub controller AsrReplanner {
         states { x, y, theta }
         inputs { r }
         params { zeta = 0.01, eps = 0.01 }
-        runtime { u0, s_obs, obstacles[16] { ox, oy, radius } }
+        runtime { u0, s_obs, cx, cy, obstacles[16] { ox, oy, radius } }
         dynamics continuous {
-            x = u0 * cos(theta),
-            y = u0 * sin(theta),
+            x = u0 * cos(theta) + cx,
+            y = u0 * sin(theta) + cy,
             theta = r,
         }
         discretize euler(dt = 0.05, substeps = 1);

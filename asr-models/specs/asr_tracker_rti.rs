@@ -9,12 +9,12 @@ mpc_macros::mpc! {
         inputs { f1, f2, f3, f4 }
         params { m_u = 0.4212, m_r = 0.0021, d11 = 4.818, d22 = 0.1225,
                  xu = 4.8276, nr = 3.2702e-4, b = 0.10 }
-        runtime { u_max, r_max }
+        runtime { u_max, r_max, cx, cy }
         let fu = f1 + f2 + f3 + f4;
         let fr = b * (f3 + f4 - f1 - f2);
         dynamics continuous {
-            x = u * cos(theta),
-            y = u * sin(theta),
+            x = u * cos(theta) + cx,
+            y = u * sin(theta) + cy,
             theta = r,
             u = (fu - (d11 + xu * abs(u)) * u) / m_u,
             r = (fr - (d22 + nr * abs(r)) * r) / m_r,

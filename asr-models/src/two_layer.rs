@@ -171,6 +171,10 @@ pub struct TwoLayer {
     s_start: f64,
     previous_r: f64,
     previous_thrust: [f64; 4],
+    /// The water current as estimated so far, and the last measured state with the thrust
+    /// applied from it (what the next measurement is predicted from).
+    current: [f64; 2],
+    last_applied: Option<([f64; 5], [f64; 4])>,
     /// The last period's re-planner solve (none with the APF planner).
     pub last_replan: Option<ReplannerSolve>,
     /// The last period's tracker solve.
@@ -196,6 +200,12 @@ pub enum Source {
     Safe,
 }
 
+/// Gain of the current estimate per period: a time constant of 100 periods (5 s), which
+/// keeps the measurement noise's share of the estimate near 0.015 m/s.
+pub const CURRENT_GAIN: f64 = 0.01;
+/// The largest current the estimate admits [m/s].
+pub const CURRENT_BOUND: f64 = 0.2;
+
 /// A capped solve whose scaled KKT residual exceeds this is not trusted.
 pub const TRUSTED_RESIDUAL: f64 = 1e-3;
 
@@ -208,6 +218,8 @@ impl TwoLayer {
             s_start: 0.0,
             previous_r: 0.0,
             previous_thrust: [0.0; 4],
+            current: [0.0; 2],
+            last_applied: None,
             last_replan: None,
             last_track: None,
             plan: None,
@@ -223,6 +235,8 @@ impl TwoLayer {
         self.s_start = 0.0;
         self.previous_r = 0.0;
         self.previous_thrust = [0.0; 4];
+        self.current = [0.0; 2];
+        self.last_applied = None;
         self.last_replan = None;
         self.last_track = None;
         self.plan = None;
@@ -277,6 +291,8 @@ impl TwoLayer {
         let mut params = AsrReplannerParams {
             u0: scenario.speed,
             s_obs: scenario.s_obs,
+            cx: self.current[0],
+            cy: self.current[1],
             ..Default::default()
         };
         for o in &scenario.obstacles {
@@ -312,7 +328,12 @@ impl TwoLayer {
             rollout.push(AsrReplanner::step(
                 &rollout[k],
                 &[m],
-                &[scenario.speed, scenario.s_obs],
+                &[
+                    scenario.speed,
+                    scenario.s_obs,
+                    self.current[0],
+                    self.current[1],
+                ],
             ));
         }
         Ok((rollout, plan))
@@ -324,6 +345,7 @@ impl TwoLayer {
     /// one; the record says which. `Err` only for a scenario the layers cannot take (more
     /// obstacles than the re-planner's capacity).
     pub fn step(&mut self, scenario: &Scenario, state: &[f64; 5]) -> Result<Record, SolveError> {
+        self.estimate_current(scenario, state);
         let p = [state[0], state[1]];
         let s0 = self.start_point(scenario, p);
         let pose = [state[0], state[1], state[2]];
@@ -368,6 +390,8 @@ impl TwoLayer {
         let tracker_params = AsrTrackerRtiParams {
             u_max: scenario.u_max,
             r_max: scenario.r_max,
+            cx: self.current[0],
+            cy: self.current[1],
         };
         let previous_moves = self.tracker.moves();
         let clock = Instant::now();
@@ -404,6 +428,10 @@ impl TwoLayer {
                 }
             };
         self.previous_thrust = thrust;
+        self.last_applied = state
+            .iter()
+            .all(|v| v.is_finite())
+            .then_some((*state, thrust));
         Ok(Record {
             time: 0.0,
             state: *state,
@@ -418,6 +446,36 @@ impl TwoLayer {
             bound_projection,
             sources: [replanner_source, tracker_source],
         })
+    }
+
+    /// The current estimate, corrected by how far `state` lies from where the tracker's
+    /// model (with the estimate) put it a period ago: an exponential average of that
+    /// velocity error with gain [`CURRENT_GAIN`], bounded by [`CURRENT_BOUND`] (offset-free
+    /// MPC's disturbance estimate, for the one disturbance the water brings).
+    fn estimate_current(&mut self, scenario: &Scenario, state: &[f64; 5]) {
+        let Some((last, thrust)) = self.last_applied else {
+            return;
+        };
+        if !state.iter().all(|v| v.is_finite()) {
+            return;
+        }
+        let p = [
+            scenario.u_max,
+            scenario.r_max,
+            self.current[0],
+            self.current[1],
+        ];
+        let predicted = AsrTrackerRti::step(&last, &thrust, &p);
+        for i in 0..2 {
+            let error = (state[i] - predicted[i]) / T;
+            self.current[i] =
+                (self.current[i] + CURRENT_GAIN * error).clamp(-CURRENT_BOUND, CURRENT_BOUND);
+        }
+    }
+
+    /// The current the loop estimates [m/s].
+    pub fn current(&self) -> [f64; 2] {
+        self.current
     }
 
     /// The last trusted local plan advanced by one more period (its last pose held), while

@@ -95,6 +95,10 @@ pub struct AsrReplannerParams<S = f64> {
     pub u0: S,
     #[allow(missing_docs)]
     pub s_obs: S,
+    #[allow(missing_docs)]
+    pub cx: S,
+    #[allow(missing_docs)]
+    pub cy: S,
     ///Up to 16 entries, the first `len()` in use.
     pub obstacles: ::mpc_runtime::mpc::Slots<AsrReplannerObstaclesEntry<S>, 16usize>,
 }
@@ -103,23 +107,27 @@ impl<S: Copy + Default> Default for AsrReplannerParams<S> {
         Self {
             u0: S::default(),
             s_obs: S::default(),
+            cx: S::default(),
+            cy: S::default(),
             obstacles: Default::default(),
         }
     }
 }
 impl<S: Copy> AsrReplannerParams<S> {
     /// The scalar parameters in declaration order.
-    pub fn scalars(&self) -> [S; 2usize] {
-        [self.u0, self.s_obs]
+    pub fn scalars(&self) -> [S; 4usize] {
+        [self.u0, self.s_obs, self.cx, self.cy]
     }
 }
 impl<S: Copy + Default> AsrReplannerParams<S> {
     /// Parameters with these scalars (in declaration order) and empty arrays.
     #[allow(unused_variables)]
-    pub fn from_scalars(values: [S; 2usize]) -> Self {
+    pub fn from_scalars(values: [S; 4usize]) -> Self {
         Self {
             u0: values[0usize],
             s_obs: values[1usize],
+            cx: values[2usize],
+            cy: values[3usize],
             ..Default::default()
         }
     }
@@ -203,7 +211,7 @@ impl AsrReplanner {
     /// Number of inputs.
     pub const INPUTS: usize = 1usize;
     /// Number of scalar run-time parameters.
-    pub const PARAMS: usize = 2usize;
+    pub const PARAMS: usize = 4usize;
     /// Number of declared outputs.
     pub const OUTPUTS: usize = 0usize;
     /// Prediction horizon `Np`.
@@ -222,203 +230,211 @@ impl AsrReplanner {
     #[allow(unused_variables, clippy::all)]
     pub fn penalty0<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
-        p: &[S; 2usize],
+        p: &[S; 4usize],
         e: &[S; 3usize],
     ) -> (S, [S; 2usize], [S; 3usize]) {
         let t0: S = x[0usize];
         let t1: S = x[1usize];
         let t4: S = p[0usize];
         let t5: S = p[1usize];
-        let t17: S = e[0usize];
-        let t18: S = e[1usize];
-        let t19: S = e[2usize];
-        let t20: S = ::mpc_runtime::Scalar::powi(t4, 2i32);
-        let t21: S = t5 * t20;
-        let t22: S = t0 - t17;
-        let t23: S = ::mpc_runtime::Scalar::powi(t22, 2i32);
-        let t24: S = t1 - t18;
-        let t25: S = ::mpc_runtime::Scalar::powi(t24, 2i32);
-        let t26: S = t23 + t25;
-        let t29: S = t26 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
-        let t30: S = ::mpc_runtime::Scalar::sqrt(t29);
-        let t31: S = t30 - t19;
-        let t32: S = ::mpc_runtime::Scalar::powi(t31, 2i32);
-        let t33: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t32;
+        let t21: S = e[0usize];
+        let t22: S = e[1usize];
+        let t23: S = e[2usize];
+        let t24: S = ::mpc_runtime::Scalar::powi(t4, 2i32);
+        let t25: S = t5 * t24;
+        let t26: S = t0 - t21;
+        let t27: S = ::mpc_runtime::Scalar::powi(t26, 2i32);
+        let t28: S = t1 - t22;
+        let t29: S = ::mpc_runtime::Scalar::powi(t28, 2i32);
+        let t30: S = t27 + t29;
+        let t33: S = t30 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
         let t34: S = ::mpc_runtime::Scalar::sqrt(t33);
-        let t35: S = t31 + t34;
+        let t35: S = t34 - t23;
         let t36: S = ::mpc_runtime::Scalar::powi(t35, 2i32);
-        let t38: S = t36 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t39: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t38;
-        let t40: S = t21 / t39;
-        let t47: S = t22 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t48: S = t30 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t49: S = t47 / t48;
-        let t50: S = t31 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t51: S = t49 * t50;
-        let t52: S = t34 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t53: S = t51 / t52;
-        let t54: S = t49 + t53;
+        let t37: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t36;
+        let t38: S = ::mpc_runtime::Scalar::sqrt(t37);
+        let t39: S = t35 + t38;
+        let t40: S = ::mpc_runtime::Scalar::powi(t39, 2i32);
+        let t42: S = t40 / <S as ::mpc_runtime::Scalar>::constant(4.0);
+        let t43: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t42;
+        let t44: S = t25 / t43;
+        let t52: S = t26 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t53: S = t34 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t54: S = t52 / t53;
         let t55: S = t35 * <S as ::mpc_runtime::Scalar>::constant(2.0);
         let t56: S = t54 * t55;
-        let t57: S = t56 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t58: S = t40 * t57;
-        let t59: S = -t58;
-        let t60: S = t59 / t39;
-        let t61: S = t24 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t62: S = t61 / t48;
-        let t63: S = t50 * t62;
-        let t64: S = t63 / t52;
-        let t65: S = t62 + t64;
-        let t66: S = t55 * t65;
-        let t67: S = t66 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t68: S = t40 * t67;
-        let t69: S = -t68;
-        let t70: S = t69 / t39;
-        let t71: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t49;
-        let t72: S = t49 * t71;
-        let t73: S = <S as ::mpc_runtime::Scalar>::constant(2.0) - t72;
-        let t74: S = t73 / t48;
-        let t75: S = t50 * t74;
-        let t76: S = t72 + t75;
-        let t77: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t53;
-        let t78: S = t53 * t77;
-        let t79: S = t76 - t78;
-        let t80: S = t79 / t52;
-        let t81: S = t74 + t80;
-        let t82: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t54;
-        let t83: S = t55 * t81;
-        let t84: S = t54 * t82;
-        let t85: S = t83 + t84;
-        let t86: S = t85 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t87: S = t57 * t60;
-        let t88: S = t40 * t86;
-        let t89: S = t87 + t88;
-        let t90: S = -t89;
-        let t91: S = t90 - t87;
-        let t92: S = t91 / t39;
-        let t93: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t62;
-        let t99: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t64;
-        let t104: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t65;
-        let t109: S = t57 * t70;
-        let t113: S = t60 * t67;
-        let t116: S = t62 * t71;
-        let t117: S = -t116;
-        let t118: S = t117 / t48;
-        let t119: S = t50 * t118;
-        let t120: S = t116 + t119;
-        let t121: S = t64 * t77;
-        let t122: S = t120 - t121;
-        let t123: S = t122 / t52;
-        let t124: S = t118 + t123;
-        let t125: S = t65 * t82;
-        let t126: S = t55 * t124;
-        let t127: S = t125 + t126;
-        let t128: S = t127 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t129: S = t40 * t128;
-        let t130: S = t113 + t129;
-        let t131: S = -t130;
-        let t132: S = t131 - t109;
-        let t133: S = t132 / t39;
-        let t134: S = t62 * t93;
-        let t135: S = <S as ::mpc_runtime::Scalar>::constant(2.0) - t134;
-        let t136: S = t135 / t48;
-        let t137: S = t50 * t136;
-        let t138: S = t134 + t137;
-        let t139: S = t64 * t99;
-        let t140: S = t138 - t139;
-        let t141: S = t140 / t52;
-        let t142: S = t136 + t141;
-        let t143: S = t65 * t104;
-        let t144: S = t55 * t142;
-        let t145: S = t143 + t144;
-        let t146: S = t145 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t147: S = t67 * t70;
-        let t148: S = t40 * t146;
-        let t149: S = t147 + t148;
-        let t150: S = -t149;
-        let t151: S = t150 - t147;
-        let t152: S = t151 / t39;
-        (t40, [t60, t70], [t92, t133, t152])
+        let t57: S = t38 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t58: S = t56 / t57;
+        let t59: S = t54 + t58;
+        let t60: S = t39 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t61: S = t59 * t60;
+        let t62: S = t61 / <S as ::mpc_runtime::Scalar>::constant(4.0);
+        let t63: S = t44 * t62;
+        let t64: S = -t63;
+        let t65: S = t64 / t43;
+        let t66: S = t28 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t67: S = t66 / t53;
+        let t68: S = t55 * t67;
+        let t69: S = t68 / t57;
+        let t70: S = t67 + t69;
+        let t71: S = t60 * t70;
+        let t72: S = t71 / <S as ::mpc_runtime::Scalar>::constant(4.0);
+        let t73: S = t44 * t72;
+        let t74: S = -t73;
+        let t75: S = t74 / t43;
+        let t76: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t54;
+        let t77: S = t54 * t76;
+        let t78: S = <S as ::mpc_runtime::Scalar>::constant(2.0) - t77;
+        let t79: S = t78 / t53;
+        let t80: S = t55 * t79;
+        let t81: S = t77 + t80;
+        let t82: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t58;
+        let t83: S = t58 * t82;
+        let t84: S = t81 - t83;
+        let t85: S = t84 / t57;
+        let t86: S = t79 + t85;
+        let t87: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t59;
+        let t88: S = t60 * t86;
+        let t89: S = t59 * t87;
+        let t90: S = t88 + t89;
+        let t91: S = t90 / <S as ::mpc_runtime::Scalar>::constant(4.0);
+        let t92: S = t62 * t65;
+        let t93: S = t44 * t91;
+        let t94: S = t92 + t93;
+        let t95: S = -t94;
+        let t96: S = t95 - t92;
+        let t97: S = t96 / t43;
+        let t98: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t67;
+        let t104: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t69;
+        let t109: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t70;
+        let t114: S = t62 * t75;
+        let t118: S = t65 * t72;
+        let t121: S = t67 * t76;
+        let t122: S = -t121;
+        let t123: S = t122 / t53;
+        let t124: S = t55 * t123;
+        let t125: S = t121 + t124;
+        let t126: S = t69 * t82;
+        let t127: S = t125 - t126;
+        let t128: S = t127 / t57;
+        let t129: S = t123 + t128;
+        let t130: S = t70 * t87;
+        let t131: S = t60 * t129;
+        let t132: S = t130 + t131;
+        let t133: S = t132 / <S as ::mpc_runtime::Scalar>::constant(4.0);
+        let t134: S = t44 * t133;
+        let t135: S = t118 + t134;
+        let t136: S = -t135;
+        let t137: S = t136 - t114;
+        let t138: S = t137 / t43;
+        let t139: S = t67 * t98;
+        let t140: S = <S as ::mpc_runtime::Scalar>::constant(2.0) - t139;
+        let t141: S = t140 / t53;
+        let t142: S = t55 * t141;
+        let t143: S = t139 + t142;
+        let t144: S = t69 * t104;
+        let t145: S = t143 - t144;
+        let t146: S = t145 / t57;
+        let t147: S = t141 + t146;
+        let t148: S = t70 * t109;
+        let t149: S = t60 * t147;
+        let t150: S = t148 + t149;
+        let t151: S = t150 / <S as ::mpc_runtime::Scalar>::constant(4.0);
+        let t152: S = t72 * t75;
+        let t153: S = t44 * t151;
+        let t154: S = t152 + t153;
+        let t155: S = -t154;
+        let t156: S = t155 - t152;
+        let t157: S = t156 / t43;
+        (t44, [t65, t75], [t97, t138, t157])
     }
     ///Penalty 0's value alone (what the objective sums).
     #[allow(unused_variables, clippy::all)]
     pub fn penalty0_value<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
-        p: &[S; 2usize],
+        p: &[S; 4usize],
         e: &[S; 3usize],
     ) -> S {
         let t0: S = x[0usize];
         let t1: S = x[1usize];
         let t4: S = p[0usize];
         let t5: S = p[1usize];
-        let t17: S = e[0usize];
-        let t18: S = e[1usize];
-        let t19: S = e[2usize];
-        let t20: S = ::mpc_runtime::Scalar::powi(t4, 2i32);
-        let t21: S = t5 * t20;
-        let t22: S = t0 - t17;
-        let t23: S = ::mpc_runtime::Scalar::powi(t22, 2i32);
-        let t24: S = t1 - t18;
-        let t25: S = ::mpc_runtime::Scalar::powi(t24, 2i32);
-        let t26: S = t23 + t25;
-        let t29: S = t26 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
-        let t30: S = ::mpc_runtime::Scalar::sqrt(t29);
-        let t31: S = t30 - t19;
-        let t32: S = ::mpc_runtime::Scalar::powi(t31, 2i32);
-        let t33: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t32;
+        let t21: S = e[0usize];
+        let t22: S = e[1usize];
+        let t23: S = e[2usize];
+        let t24: S = ::mpc_runtime::Scalar::powi(t4, 2i32);
+        let t25: S = t5 * t24;
+        let t26: S = t0 - t21;
+        let t27: S = ::mpc_runtime::Scalar::powi(t26, 2i32);
+        let t28: S = t1 - t22;
+        let t29: S = ::mpc_runtime::Scalar::powi(t28, 2i32);
+        let t30: S = t27 + t29;
+        let t33: S = t30 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
         let t34: S = ::mpc_runtime::Scalar::sqrt(t33);
-        let t35: S = t31 + t34;
+        let t35: S = t34 - t23;
         let t36: S = ::mpc_runtime::Scalar::powi(t35, 2i32);
-        let t38: S = t36 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t39: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t38;
-        let t40: S = t21 / t39;
-        t40
+        let t37: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t36;
+        let t38: S = ::mpc_runtime::Scalar::sqrt(t37);
+        let t39: S = t35 + t38;
+        let t40: S = ::mpc_runtime::Scalar::powi(t39, 2i32);
+        let t42: S = t40 / <S as ::mpc_runtime::Scalar>::constant(4.0);
+        let t43: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t42;
+        let t44: S = t25 / t43;
+        t44
     }
     ///The declared continuous dynamics: `x' = f(x, u, p)`.
     #[allow(unused_variables, clippy::all)]
     pub fn dynamics<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         u: &[S; 1usize],
-        p: &[S; 2usize],
+        p: &[S; 4usize],
     ) -> [S; 3usize] {
         let t2: S = x[2usize];
         let t3: S = u[0usize];
         let t4: S = p[0usize];
-        let t6: S = ::mpc_runtime::Scalar::cos(t2);
-        let t7: S = t4 * t6;
-        let t8: S = ::mpc_runtime::Scalar::sin(t2);
+        let t6: S = p[2usize];
+        let t7: S = p[3usize];
+        let t8: S = ::mpc_runtime::Scalar::cos(t2);
         let t9: S = t4 * t8;
-        [t7, t9, t3]
+        let t10: S = t6 + t9;
+        let t11: S = ::mpc_runtime::Scalar::sin(t2);
+        let t12: S = t4 * t11;
+        let t13: S = t7 + t12;
+        [t10, t13, t3]
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
     #[allow(unused_variables, clippy::all)]
     pub fn step<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         u: &[S; 1usize],
-        p: &[S; 2usize],
+        p: &[S; 4usize],
     ) -> [S; 3usize] {
         let t0: S = x[0usize];
         let t1: S = x[1usize];
         let t2: S = x[2usize];
         let t3: S = u[0usize];
         let t4: S = p[0usize];
-        let t6: S = ::mpc_runtime::Scalar::cos(t2);
-        let t7: S = t4 * t6;
-        let t8: S = ::mpc_runtime::Scalar::sin(t2);
+        let t6: S = p[2usize];
+        let t7: S = p[3usize];
+        let t8: S = ::mpc_runtime::Scalar::cos(t2);
         let t9: S = t4 * t8;
-        let t11: S = t7 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t12: S = t0 + t11;
-        let t13: S = t9 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t14: S = t1 + t13;
-        let t15: S = t3 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t16: S = t2 + t15;
-        [t12, t14, t16]
+        let t10: S = t6 + t9;
+        let t11: S = ::mpc_runtime::Scalar::sin(t2);
+        let t12: S = t4 * t11;
+        let t13: S = t7 + t12;
+        let t15: S = t10 * <S as ::mpc_runtime::Scalar>::constant(0.05);
+        let t16: S = t0 + t15;
+        let t17: S = t13 * <S as ::mpc_runtime::Scalar>::constant(0.05);
+        let t18: S = t1 + t17;
+        let t19: S = t3 * <S as ::mpc_runtime::Scalar>::constant(0.05);
+        let t20: S = t2 + t19;
+        [t16, t18, t20]
     }
     /// The declared outputs.
     #[allow(unused_variables, clippy::all)]
     pub fn outputs<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
-        p: &[S; 2usize],
+        p: &[S; 4usize],
     ) -> [S; 0usize] {
         []
     }
@@ -427,33 +443,38 @@ impl AsrReplanner {
     pub fn linearize<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         u: &[S; 1usize],
-        p: &[S; 2usize],
+        p: &[S; 4usize],
     ) -> ([S; 3usize], [S; 2usize]) {
         let t0: S = x[0usize];
         let t1: S = x[1usize];
         let t2: S = x[2usize];
         let t3: S = u[0usize];
         let t4: S = p[0usize];
-        let t6: S = ::mpc_runtime::Scalar::cos(t2);
-        let t7: S = t4 * t6;
-        let t8: S = ::mpc_runtime::Scalar::sin(t2);
+        let t6: S = p[2usize];
+        let t7: S = p[3usize];
+        let t8: S = ::mpc_runtime::Scalar::cos(t2);
         let t9: S = t4 * t8;
-        let t11: S = t7 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t12: S = t0 + t11;
-        let t13: S = t9 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t14: S = t1 + t13;
-        let t15: S = t3 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t16: S = t2 + t15;
-        let t43: S = -t8;
-        let t44: S = t4 * t43;
-        let t45: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t44;
-        ([t12, t14, t16], [t45, t11])
+        let t10: S = t6 + t9;
+        let t11: S = ::mpc_runtime::Scalar::sin(t2);
+        let t12: S = t4 * t11;
+        let t13: S = t7 + t12;
+        let t15: S = t10 * <S as ::mpc_runtime::Scalar>::constant(0.05);
+        let t16: S = t0 + t15;
+        let t17: S = t13 * <S as ::mpc_runtime::Scalar>::constant(0.05);
+        let t18: S = t1 + t17;
+        let t19: S = t3 * <S as ::mpc_runtime::Scalar>::constant(0.05);
+        let t20: S = t2 + t19;
+        let t47: S = -t11;
+        let t48: S = t4 * t47;
+        let t49: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t48;
+        let t50: S = t9 * <S as ::mpc_runtime::Scalar>::constant(0.05);
+        ([t16, t18, t20], [t49, t50])
     }
     ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
     #[allow(unused_variables, clippy::all)]
     pub fn observe<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
-        p: &[S; 2usize],
+        p: &[S; 4usize],
     ) -> ([S; 3usize], [S; 0usize]) {
         let t0: S = x[0usize];
         let t1: S = x[1usize];
@@ -464,7 +485,7 @@ impl AsrReplanner {
     #[allow(unused_variables, clippy::all)]
     pub fn observed<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
-        p: &[S; 2usize],
+        p: &[S; 4usize],
     ) -> [S; 3usize] {
         let t0: S = x[0usize];
         let t1: S = x[1usize];
@@ -477,7 +498,7 @@ impl<T> ::mpc_runtime::mpc::Model for AsrReplanner<T> {
         name: "AsrReplanner",
         states: &["x", "y", "theta"],
         inputs: &["r"],
-        params: &["u0", "s_obs"],
+        params: &["u0", "s_obs", "cx", "cy"],
         outputs: &[],
         prediction: 15usize,
         control: 2usize,
@@ -512,18 +533,18 @@ impl<T> ::mpc_runtime::mpc::Model for AsrReplanner<T> {
     fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
         let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
         let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
-        let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
+        let p: [S; 4usize] = ::core::array::from_fn(|i| p[i]);
         next.copy_from_slice(&AsrReplanner::step(&x, &u, &p));
     }
     fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
         let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
+        let p: [S; 4usize] = ::core::array::from_fn(|i| p[i]);
         y.copy_from_slice(&AsrReplanner::outputs(&x, &p));
     }
     #[allow(unused_variables)]
     fn penalty<S: ::mpc_runtime::Scalar>(j: usize, x: &[S], p: &[S], entry: &[S]) -> S {
         let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
+        let p: [S; 4usize] = ::core::array::from_fn(|i| p[i]);
         match j {
             0usize => {
                 AsrReplanner::penalty0(
@@ -545,7 +566,7 @@ impl AsrReplanner {
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
     /// derivatives, condensing) and one prediction, counted in the macro; an SQP
     /// iteration repeats it.
-    pub const GENERATED_OPERATIONS: usize = 3220usize;
+    pub const GENERATED_OPERATIONS: usize = 3295usize;
     /// Whether the condensing code is unrolled over the stages (else a loop).
     pub const UNROLLED: bool = true;
 }
@@ -2543,7 +2564,7 @@ for AsrReplanner<T> {
             (a.track.len(), 45usize),
             (a.input_reference.len(), 1usize),
             (a.previous_input.len(), 1usize),
-            (a.params.len(), 2usize),
+            (a.params.len(), 4usize),
             (decision.len(), 2usize),
         ];
         if lengths.iter().any(|(got, want)| got != want) {

@@ -89,28 +89,36 @@ pub struct AsrTrackerRtiParams<S = f64> {
     pub u_max: S,
     #[allow(missing_docs)]
     pub r_max: S,
+    #[allow(missing_docs)]
+    pub cx: S,
+    #[allow(missing_docs)]
+    pub cy: S,
 }
 impl<S: Copy + Default> Default for AsrTrackerRtiParams<S> {
     fn default() -> Self {
         Self {
             u_max: S::default(),
             r_max: S::default(),
+            cx: S::default(),
+            cy: S::default(),
         }
     }
 }
 impl<S: Copy> AsrTrackerRtiParams<S> {
     /// The scalar parameters in declaration order.
-    pub fn scalars(&self) -> [S; 2usize] {
-        [self.u_max, self.r_max]
+    pub fn scalars(&self) -> [S; 4usize] {
+        [self.u_max, self.r_max, self.cx, self.cy]
     }
 }
 impl<S: Copy + Default> AsrTrackerRtiParams<S> {
     /// Parameters with these scalars (in declaration order) and empty arrays.
     #[allow(unused_variables)]
-    pub fn from_scalars(values: [S; 2usize]) -> Self {
+    pub fn from_scalars(values: [S; 4usize]) -> Self {
         Self {
             u_max: values[0usize],
             r_max: values[1usize],
+            cx: values[2usize],
+            cy: values[3usize],
         }
     }
 }
@@ -188,7 +196,7 @@ impl AsrTrackerRti {
     /// Number of inputs.
     pub const INPUTS: usize = 4usize;
     /// Number of scalar run-time parameters.
-    pub const PARAMS: usize = 2usize;
+    pub const PARAMS: usize = 4usize;
     /// Number of declared outputs.
     pub const OUTPUTS: usize = 0usize;
     /// Prediction horizon `Np`.
@@ -208,7 +216,7 @@ impl AsrTrackerRti {
     pub fn dynamics<S: ::mpc_runtime::Scalar>(
         x: &[S; 5usize],
         u: &[S; 4usize],
-        p: &[S; 2usize],
+        p: &[S; 4usize],
     ) -> [S; 5usize] {
         let t2: S = x[2usize];
         let t3: S = x[3usize];
@@ -217,37 +225,41 @@ impl AsrTrackerRti {
         let t6: S = u[1usize];
         let t7: S = u[2usize];
         let t8: S = u[3usize];
-        let t11: S = t5 + t6;
-        let t12: S = t7 + t11;
-        let t13: S = t8 + t12;
-        let t15: S = t7 + t8;
-        let t16: S = t15 - t5;
-        let t17: S = t16 - t6;
-        let t18: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t17;
-        let t19: S = ::mpc_runtime::Scalar::cos(t2);
-        let t20: S = t3 * t19;
-        let t21: S = ::mpc_runtime::Scalar::sin(t2);
+        let t11: S = p[2usize];
+        let t12: S = p[3usize];
+        let t13: S = t5 + t6;
+        let t14: S = t7 + t13;
+        let t15: S = t8 + t14;
+        let t17: S = t7 + t8;
+        let t18: S = t17 - t5;
+        let t19: S = t18 - t6;
+        let t20: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t19;
+        let t21: S = ::mpc_runtime::Scalar::cos(t2);
         let t22: S = t3 * t21;
-        let t25: S = ::mpc_runtime::Scalar::abs(t3);
-        let t26: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t25;
-        let t27: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t26;
-        let t28: S = t3 * t27;
-        let t29: S = t13 - t28;
-        let t31: S = t29 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t34: S = ::mpc_runtime::Scalar::abs(t4);
-        let t35: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t34;
-        let t36: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t35;
-        let t37: S = t4 * t36;
-        let t38: S = t18 - t37;
-        let t40: S = t38 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        [t20, t22, t4, t31, t40]
+        let t23: S = t11 + t22;
+        let t24: S = ::mpc_runtime::Scalar::sin(t2);
+        let t25: S = t3 * t24;
+        let t26: S = t12 + t25;
+        let t29: S = ::mpc_runtime::Scalar::abs(t3);
+        let t30: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t29;
+        let t31: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t30;
+        let t32: S = t3 * t31;
+        let t33: S = t15 - t32;
+        let t35: S = t33 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t38: S = ::mpc_runtime::Scalar::abs(t4);
+        let t39: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t38;
+        let t40: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t39;
+        let t41: S = t4 * t40;
+        let t42: S = t20 - t41;
+        let t44: S = t42 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        [t23, t26, t4, t35, t44]
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
     #[allow(unused_variables, clippy::all)]
     pub fn step<S: ::mpc_runtime::Scalar>(
         x: &[S; 5usize],
         u: &[S; 4usize],
-        p: &[S; 2usize],
+        p: &[S; 4usize],
     ) -> [S; 5usize] {
         let t0: S = x[0usize];
         let t1: S = x[1usize];
@@ -258,605 +270,647 @@ impl AsrTrackerRti {
         let t6: S = u[1usize];
         let t7: S = u[2usize];
         let t8: S = u[3usize];
-        let t11: S = t5 + t6;
-        let t12: S = t7 + t11;
-        let t13: S = t8 + t12;
-        let t15: S = t7 + t8;
-        let t16: S = t15 - t5;
-        let t17: S = t16 - t6;
-        let t18: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t17;
-        let t19: S = ::mpc_runtime::Scalar::cos(t2);
-        let t20: S = t3 * t19;
-        let t21: S = ::mpc_runtime::Scalar::sin(t2);
+        let t11: S = p[2usize];
+        let t12: S = p[3usize];
+        let t13: S = t5 + t6;
+        let t14: S = t7 + t13;
+        let t15: S = t8 + t14;
+        let t17: S = t7 + t8;
+        let t18: S = t17 - t5;
+        let t19: S = t18 - t6;
+        let t20: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t19;
+        let t21: S = ::mpc_runtime::Scalar::cos(t2);
         let t22: S = t3 * t21;
-        let t25: S = ::mpc_runtime::Scalar::abs(t3);
-        let t26: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t25;
-        let t27: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t26;
-        let t28: S = t3 * t27;
-        let t29: S = t13 - t28;
-        let t31: S = t29 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t34: S = ::mpc_runtime::Scalar::abs(t4);
-        let t35: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t34;
-        let t36: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t35;
-        let t37: S = t4 * t36;
-        let t38: S = t18 - t37;
-        let t40: S = t38 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t46: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.005);
-        let t47: S = t2 + t46;
-        let t48: S = t31 * <S as ::mpc_runtime::Scalar>::constant(0.005);
-        let t49: S = t3 + t48;
-        let t50: S = t40 * <S as ::mpc_runtime::Scalar>::constant(0.005);
-        let t51: S = t4 + t50;
-        let t52: S = ::mpc_runtime::Scalar::cos(t47);
-        let t53: S = t49 * t52;
-        let t54: S = ::mpc_runtime::Scalar::sin(t47);
-        let t55: S = t49 * t54;
-        let t56: S = ::mpc_runtime::Scalar::abs(t49);
-        let t57: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t56;
-        let t58: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t57;
-        let t59: S = t49 * t58;
-        let t60: S = t13 - t59;
-        let t61: S = t60 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t62: S = ::mpc_runtime::Scalar::abs(t51);
-        let t63: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t62;
-        let t64: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t63;
-        let t65: S = t51 * t64;
-        let t66: S = t18 - t65;
-        let t67: S = t66 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t72: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t51;
-        let t73: S = t2 + t72;
-        let t74: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t61;
-        let t75: S = t3 + t74;
-        let t76: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t67;
-        let t77: S = t4 + t76;
-        let t78: S = ::mpc_runtime::Scalar::cos(t73);
-        let t79: S = t75 * t78;
-        let t80: S = ::mpc_runtime::Scalar::sin(t73);
-        let t81: S = t75 * t80;
-        let t82: S = ::mpc_runtime::Scalar::abs(t75);
-        let t83: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t82;
-        let t84: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t83;
-        let t85: S = t75 * t84;
-        let t86: S = t13 - t85;
-        let t87: S = t86 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t88: S = ::mpc_runtime::Scalar::abs(t77);
-        let t89: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t88;
-        let t90: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t89;
-        let t91: S = t77 * t90;
-        let t92: S = t18 - t91;
-        let t93: S = t92 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t99: S = t77 * <S as ::mpc_runtime::Scalar>::constant(0.01);
-        let t100: S = t2 + t99;
-        let t101: S = t87 * <S as ::mpc_runtime::Scalar>::constant(0.01);
-        let t102: S = t3 + t101;
-        let t103: S = t93 * <S as ::mpc_runtime::Scalar>::constant(0.01);
-        let t104: S = t4 + t103;
-        let t105: S = ::mpc_runtime::Scalar::cos(t100);
-        let t106: S = t102 * t105;
-        let t107: S = ::mpc_runtime::Scalar::sin(t100);
-        let t108: S = t102 * t107;
-        let t109: S = ::mpc_runtime::Scalar::abs(t102);
-        let t110: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t109;
-        let t111: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t110;
-        let t112: S = t102 * t111;
-        let t113: S = t13 - t112;
-        let t114: S = t113 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t115: S = ::mpc_runtime::Scalar::abs(t104);
-        let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t115;
-        let t117: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t116;
-        let t118: S = t104 * t117;
-        let t119: S = t18 - t118;
-        let t120: S = t119 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t121: S = t53 + t79;
-        let t123: S = t121 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t124: S = t20 + t123;
-        let t125: S = t106 + t124;
-        let t127: S = t125
+        let t23: S = t11 + t22;
+        let t24: S = ::mpc_runtime::Scalar::sin(t2);
+        let t25: S = t3 * t24;
+        let t26: S = t12 + t25;
+        let t29: S = ::mpc_runtime::Scalar::abs(t3);
+        let t30: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t29;
+        let t31: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t30;
+        let t32: S = t3 * t31;
+        let t33: S = t15 - t32;
+        let t35: S = t33 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t38: S = ::mpc_runtime::Scalar::abs(t4);
+        let t39: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t38;
+        let t40: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t39;
+        let t41: S = t4 * t40;
+        let t42: S = t20 - t41;
+        let t44: S = t42 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t50: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.005);
+        let t51: S = t2 + t50;
+        let t52: S = t35 * <S as ::mpc_runtime::Scalar>::constant(0.005);
+        let t53: S = t3 + t52;
+        let t54: S = t44 * <S as ::mpc_runtime::Scalar>::constant(0.005);
+        let t55: S = t4 + t54;
+        let t56: S = ::mpc_runtime::Scalar::cos(t51);
+        let t57: S = t53 * t56;
+        let t58: S = t11 + t57;
+        let t59: S = ::mpc_runtime::Scalar::sin(t51);
+        let t60: S = t53 * t59;
+        let t61: S = t12 + t60;
+        let t62: S = ::mpc_runtime::Scalar::abs(t53);
+        let t63: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t62;
+        let t64: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t63;
+        let t65: S = t53 * t64;
+        let t66: S = t15 - t65;
+        let t67: S = t66 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t68: S = ::mpc_runtime::Scalar::abs(t55);
+        let t69: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t68;
+        let t70: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t69;
+        let t71: S = t55 * t70;
+        let t72: S = t20 - t71;
+        let t73: S = t72 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t78: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t55;
+        let t79: S = t2 + t78;
+        let t80: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t67;
+        let t81: S = t3 + t80;
+        let t82: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t73;
+        let t83: S = t4 + t82;
+        let t84: S = ::mpc_runtime::Scalar::cos(t79);
+        let t85: S = t81 * t84;
+        let t86: S = t11 + t85;
+        let t87: S = ::mpc_runtime::Scalar::sin(t79);
+        let t88: S = t81 * t87;
+        let t89: S = t12 + t88;
+        let t90: S = ::mpc_runtime::Scalar::abs(t81);
+        let t91: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t90;
+        let t92: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t91;
+        let t93: S = t81 * t92;
+        let t94: S = t15 - t93;
+        let t95: S = t94 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t96: S = ::mpc_runtime::Scalar::abs(t83);
+        let t97: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t96;
+        let t98: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t97;
+        let t99: S = t83 * t98;
+        let t100: S = t20 - t99;
+        let t101: S = t100 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t107: S = t83 * <S as ::mpc_runtime::Scalar>::constant(0.01);
+        let t108: S = t2 + t107;
+        let t109: S = t95 * <S as ::mpc_runtime::Scalar>::constant(0.01);
+        let t110: S = t3 + t109;
+        let t111: S = t101 * <S as ::mpc_runtime::Scalar>::constant(0.01);
+        let t112: S = t4 + t111;
+        let t113: S = ::mpc_runtime::Scalar::cos(t108);
+        let t114: S = t110 * t113;
+        let t115: S = t11 + t114;
+        let t116: S = ::mpc_runtime::Scalar::sin(t108);
+        let t117: S = t110 * t116;
+        let t118: S = t12 + t117;
+        let t119: S = ::mpc_runtime::Scalar::abs(t110);
+        let t120: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t119;
+        let t121: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t120;
+        let t122: S = t110 * t121;
+        let t123: S = t15 - t122;
+        let t124: S = t123 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t125: S = ::mpc_runtime::Scalar::abs(t112);
+        let t126: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t125;
+        let t127: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t126;
+        let t128: S = t112 * t127;
+        let t129: S = t20 - t128;
+        let t130: S = t129 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t131: S = t58 + t86;
+        let t133: S = t131 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t134: S = t23 + t133;
+        let t135: S = t115 + t134;
+        let t137: S = t135
             * <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668);
-        let t128: S = t0 + t127;
-        let t129: S = t55 + t81;
-        let t130: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t129;
-        let t131: S = t22 + t130;
-        let t132: S = t108 + t131;
-        let t133: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t132;
-        let t134: S = t1 + t133;
-        let t135: S = t51 + t77;
-        let t136: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t135;
-        let t137: S = t4 + t136;
-        let t138: S = t104 + t137;
-        let t139: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t138;
-        let t140: S = t2 + t139;
-        let t141: S = t61 + t87;
-        let t142: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t141;
-        let t143: S = t31 + t142;
-        let t144: S = t114 + t143;
-        let t145: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t144;
-        let t146: S = t3 + t145;
-        let t147: S = t67 + t93;
-        let t148: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t147;
-        let t149: S = t40 + t148;
-        let t150: S = t120 + t149;
-        let t151: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t150;
-        let t152: S = t4 + t151;
-        let t153: S = ::mpc_runtime::Scalar::cos(t140);
-        let t154: S = t146 * t153;
-        let t155: S = ::mpc_runtime::Scalar::sin(t140);
-        let t156: S = t146 * t155;
-        let t157: S = ::mpc_runtime::Scalar::abs(t146);
-        let t158: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t157;
-        let t159: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t158;
-        let t160: S = t146 * t159;
-        let t161: S = t13 - t160;
-        let t162: S = t161 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t163: S = ::mpc_runtime::Scalar::abs(t152);
-        let t164: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t163;
-        let t165: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t164;
-        let t166: S = t152 * t165;
-        let t167: S = t18 - t166;
-        let t168: S = t167 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t173: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t152;
-        let t174: S = t140 + t173;
-        let t175: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t162;
-        let t176: S = t146 + t175;
-        let t177: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t168;
-        let t178: S = t152 + t177;
-        let t179: S = ::mpc_runtime::Scalar::cos(t174);
-        let t180: S = t176 * t179;
-        let t181: S = ::mpc_runtime::Scalar::sin(t174);
-        let t182: S = t176 * t181;
-        let t183: S = ::mpc_runtime::Scalar::abs(t176);
-        let t184: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t183;
-        let t185: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t184;
-        let t186: S = t176 * t185;
-        let t187: S = t13 - t186;
-        let t188: S = t187 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t189: S = ::mpc_runtime::Scalar::abs(t178);
-        let t190: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t189;
-        let t191: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t190;
-        let t192: S = t178 * t191;
-        let t193: S = t18 - t192;
-        let t194: S = t193 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t199: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t178;
-        let t200: S = t140 + t199;
-        let t201: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t188;
-        let t202: S = t146 + t201;
-        let t203: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t194;
-        let t204: S = t152 + t203;
-        let t205: S = ::mpc_runtime::Scalar::cos(t200);
-        let t206: S = t202 * t205;
-        let t207: S = ::mpc_runtime::Scalar::sin(t200);
-        let t208: S = t202 * t207;
-        let t209: S = ::mpc_runtime::Scalar::abs(t202);
-        let t210: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t209;
-        let t211: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t210;
-        let t212: S = t202 * t211;
-        let t213: S = t13 - t212;
-        let t214: S = t213 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t215: S = ::mpc_runtime::Scalar::abs(t204);
-        let t216: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t215;
-        let t217: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t216;
-        let t218: S = t204 * t217;
-        let t219: S = t18 - t218;
-        let t220: S = t219 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t225: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t204;
-        let t226: S = t140 + t225;
-        let t227: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t214;
-        let t228: S = t146 + t227;
-        let t229: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t220;
-        let t230: S = t152 + t229;
-        let t231: S = ::mpc_runtime::Scalar::cos(t226);
-        let t232: S = t228 * t231;
-        let t233: S = ::mpc_runtime::Scalar::sin(t226);
-        let t234: S = t228 * t233;
-        let t235: S = ::mpc_runtime::Scalar::abs(t228);
-        let t236: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t235;
-        let t237: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t236;
-        let t238: S = t228 * t237;
-        let t239: S = t13 - t238;
-        let t240: S = t239 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t241: S = ::mpc_runtime::Scalar::abs(t230);
-        let t242: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t241;
-        let t243: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t242;
-        let t244: S = t230 * t243;
-        let t245: S = t18 - t244;
-        let t246: S = t245 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t247: S = t180 + t206;
-        let t248: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t247;
-        let t249: S = t154 + t248;
-        let t250: S = t232 + t249;
-        let t251: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t250;
-        let t252: S = t128 + t251;
-        let t253: S = t182 + t208;
-        let t254: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t253;
-        let t255: S = t156 + t254;
-        let t256: S = t234 + t255;
-        let t257: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t256;
-        let t258: S = t134 + t257;
-        let t259: S = t178 + t204;
-        let t260: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t259;
-        let t261: S = t152 + t260;
-        let t262: S = t230 + t261;
-        let t263: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t262;
-        let t264: S = t140 + t263;
-        let t265: S = t188 + t214;
+        let t138: S = t0 + t137;
+        let t139: S = t61 + t89;
+        let t140: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t139;
+        let t141: S = t26 + t140;
+        let t142: S = t118 + t141;
+        let t143: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t142;
+        let t144: S = t1 + t143;
+        let t145: S = t55 + t83;
+        let t146: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t145;
+        let t147: S = t4 + t146;
+        let t148: S = t112 + t147;
+        let t149: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t148;
+        let t150: S = t2 + t149;
+        let t151: S = t67 + t95;
+        let t152: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t151;
+        let t153: S = t35 + t152;
+        let t154: S = t124 + t153;
+        let t155: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t154;
+        let t156: S = t3 + t155;
+        let t157: S = t73 + t101;
+        let t158: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t157;
+        let t159: S = t44 + t158;
+        let t160: S = t130 + t159;
+        let t161: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t160;
+        let t162: S = t4 + t161;
+        let t163: S = ::mpc_runtime::Scalar::cos(t150);
+        let t164: S = t156 * t163;
+        let t165: S = t11 + t164;
+        let t166: S = ::mpc_runtime::Scalar::sin(t150);
+        let t167: S = t156 * t166;
+        let t168: S = t12 + t167;
+        let t169: S = ::mpc_runtime::Scalar::abs(t156);
+        let t170: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t169;
+        let t171: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t170;
+        let t172: S = t156 * t171;
+        let t173: S = t15 - t172;
+        let t174: S = t173 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t175: S = ::mpc_runtime::Scalar::abs(t162);
+        let t176: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t175;
+        let t177: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t176;
+        let t178: S = t162 * t177;
+        let t179: S = t20 - t178;
+        let t180: S = t179 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t185: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t162;
+        let t186: S = t150 + t185;
+        let t187: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t174;
+        let t188: S = t156 + t187;
+        let t189: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t180;
+        let t190: S = t162 + t189;
+        let t191: S = ::mpc_runtime::Scalar::cos(t186);
+        let t192: S = t188 * t191;
+        let t193: S = t11 + t192;
+        let t194: S = ::mpc_runtime::Scalar::sin(t186);
+        let t195: S = t188 * t194;
+        let t196: S = t12 + t195;
+        let t197: S = ::mpc_runtime::Scalar::abs(t188);
+        let t198: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t197;
+        let t199: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t198;
+        let t200: S = t188 * t199;
+        let t201: S = t15 - t200;
+        let t202: S = t201 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t203: S = ::mpc_runtime::Scalar::abs(t190);
+        let t204: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t203;
+        let t205: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t204;
+        let t206: S = t190 * t205;
+        let t207: S = t20 - t206;
+        let t208: S = t207 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t213: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t190;
+        let t214: S = t150 + t213;
+        let t215: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t202;
+        let t216: S = t156 + t215;
+        let t217: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t208;
+        let t218: S = t162 + t217;
+        let t219: S = ::mpc_runtime::Scalar::cos(t214);
+        let t220: S = t216 * t219;
+        let t221: S = t11 + t220;
+        let t222: S = ::mpc_runtime::Scalar::sin(t214);
+        let t223: S = t216 * t222;
+        let t224: S = t12 + t223;
+        let t225: S = ::mpc_runtime::Scalar::abs(t216);
+        let t226: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t225;
+        let t227: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t226;
+        let t228: S = t216 * t227;
+        let t229: S = t15 - t228;
+        let t230: S = t229 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t231: S = ::mpc_runtime::Scalar::abs(t218);
+        let t232: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t231;
+        let t233: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t232;
+        let t234: S = t218 * t233;
+        let t235: S = t20 - t234;
+        let t236: S = t235 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t241: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t218;
+        let t242: S = t150 + t241;
+        let t243: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t230;
+        let t244: S = t156 + t243;
+        let t245: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t236;
+        let t246: S = t162 + t245;
+        let t247: S = ::mpc_runtime::Scalar::cos(t242);
+        let t248: S = t244 * t247;
+        let t249: S = t11 + t248;
+        let t250: S = ::mpc_runtime::Scalar::sin(t242);
+        let t251: S = t244 * t250;
+        let t252: S = t12 + t251;
+        let t253: S = ::mpc_runtime::Scalar::abs(t244);
+        let t254: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t253;
+        let t255: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t254;
+        let t256: S = t244 * t255;
+        let t257: S = t15 - t256;
+        let t258: S = t257 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t259: S = ::mpc_runtime::Scalar::abs(t246);
+        let t260: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t259;
+        let t261: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t260;
+        let t262: S = t246 * t261;
+        let t263: S = t20 - t262;
+        let t264: S = t263 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t265: S = t193 + t221;
         let t266: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t265;
-        let t267: S = t162 + t266;
-        let t268: S = t240 + t267;
+        let t267: S = t165 + t266;
+        let t268: S = t249 + t267;
         let t269: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
             * t268;
-        let t270: S = t146 + t269;
-        let t271: S = t194 + t220;
+        let t270: S = t138 + t269;
+        let t271: S = t196 + t224;
         let t272: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t271;
         let t273: S = t168 + t272;
-        let t274: S = t246 + t273;
+        let t274: S = t252 + t273;
         let t275: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
             * t274;
-        let t276: S = t152 + t275;
-        let t277: S = ::mpc_runtime::Scalar::cos(t264);
-        let t278: S = t270 * t277;
-        let t279: S = ::mpc_runtime::Scalar::sin(t264);
-        let t280: S = t270 * t279;
-        let t281: S = ::mpc_runtime::Scalar::abs(t270);
-        let t282: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t281;
-        let t283: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t282;
-        let t284: S = t270 * t283;
-        let t285: S = t13 - t284;
-        let t286: S = t285 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t287: S = ::mpc_runtime::Scalar::abs(t276);
-        let t288: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t287;
-        let t289: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t288;
-        let t290: S = t276 * t289;
-        let t291: S = t18 - t290;
-        let t292: S = t291 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t297: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t276;
-        let t298: S = t264 + t297;
-        let t299: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t286;
-        let t300: S = t270 + t299;
-        let t301: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t292;
-        let t302: S = t276 + t301;
-        let t303: S = ::mpc_runtime::Scalar::cos(t298);
-        let t304: S = t300 * t303;
-        let t305: S = ::mpc_runtime::Scalar::sin(t298);
-        let t306: S = t300 * t305;
-        let t307: S = ::mpc_runtime::Scalar::abs(t300);
-        let t308: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t307;
-        let t309: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t308;
-        let t310: S = t300 * t309;
-        let t311: S = t13 - t310;
-        let t312: S = t311 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t313: S = ::mpc_runtime::Scalar::abs(t302);
-        let t314: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t313;
-        let t315: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t314;
-        let t316: S = t302 * t315;
-        let t317: S = t18 - t316;
-        let t318: S = t317 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t323: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t302;
-        let t324: S = t264 + t323;
-        let t325: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t312;
-        let t326: S = t270 + t325;
-        let t327: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t318;
-        let t328: S = t276 + t327;
-        let t329: S = ::mpc_runtime::Scalar::cos(t324);
-        let t330: S = t326 * t329;
-        let t331: S = ::mpc_runtime::Scalar::sin(t324);
-        let t332: S = t326 * t331;
-        let t333: S = ::mpc_runtime::Scalar::abs(t326);
-        let t334: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t333;
-        let t335: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t334;
-        let t336: S = t326 * t335;
-        let t337: S = t13 - t336;
-        let t338: S = t337 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t339: S = ::mpc_runtime::Scalar::abs(t328);
-        let t340: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t339;
-        let t341: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t340;
-        let t342: S = t328 * t341;
-        let t343: S = t18 - t342;
-        let t344: S = t343 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t349: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t328;
-        let t350: S = t264 + t349;
-        let t351: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t338;
-        let t352: S = t270 + t351;
-        let t353: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t344;
-        let t354: S = t276 + t353;
-        let t355: S = ::mpc_runtime::Scalar::cos(t350);
-        let t356: S = t352 * t355;
-        let t357: S = ::mpc_runtime::Scalar::sin(t350);
-        let t358: S = t352 * t357;
-        let t359: S = ::mpc_runtime::Scalar::abs(t352);
-        let t360: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t359;
-        let t361: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t360;
-        let t362: S = t352 * t361;
-        let t363: S = t13 - t362;
-        let t364: S = t363 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t365: S = ::mpc_runtime::Scalar::abs(t354);
-        let t366: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t365;
-        let t367: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t366;
-        let t368: S = t354 * t367;
-        let t369: S = t18 - t368;
-        let t370: S = t369 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t371: S = t304 + t330;
-        let t372: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t371;
-        let t373: S = t278 + t372;
-        let t374: S = t356 + t373;
-        let t375: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t374;
-        let t376: S = t252 + t375;
-        let t377: S = t306 + t332;
-        let t378: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t377;
-        let t379: S = t280 + t378;
-        let t380: S = t358 + t379;
-        let t381: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t380;
-        let t382: S = t258 + t381;
-        let t383: S = t302 + t328;
-        let t384: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t383;
-        let t385: S = t276 + t384;
-        let t386: S = t354 + t385;
-        let t387: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t386;
-        let t388: S = t264 + t387;
-        let t389: S = t312 + t338;
-        let t390: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t389;
-        let t391: S = t286 + t390;
-        let t392: S = t364 + t391;
-        let t393: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t392;
-        let t394: S = t270 + t393;
-        let t395: S = t318 + t344;
-        let t396: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t395;
-        let t397: S = t292 + t396;
-        let t398: S = t370 + t397;
-        let t399: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t398;
-        let t400: S = t276 + t399;
-        let t401: S = ::mpc_runtime::Scalar::cos(t388);
-        let t402: S = t394 * t401;
-        let t403: S = ::mpc_runtime::Scalar::sin(t388);
-        let t404: S = t394 * t403;
-        let t405: S = ::mpc_runtime::Scalar::abs(t394);
-        let t406: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t405;
-        let t407: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t406;
-        let t408: S = t394 * t407;
-        let t409: S = t13 - t408;
-        let t410: S = t409 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t411: S = ::mpc_runtime::Scalar::abs(t400);
-        let t412: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t411;
-        let t413: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t412;
-        let t414: S = t400 * t413;
-        let t415: S = t18 - t414;
-        let t416: S = t415 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t421: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t400;
-        let t422: S = t388 + t421;
-        let t423: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t410;
-        let t424: S = t394 + t423;
-        let t425: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t416;
-        let t426: S = t400 + t425;
-        let t427: S = ::mpc_runtime::Scalar::cos(t422);
-        let t428: S = t424 * t427;
-        let t429: S = ::mpc_runtime::Scalar::sin(t422);
-        let t430: S = t424 * t429;
-        let t431: S = ::mpc_runtime::Scalar::abs(t424);
-        let t432: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t431;
-        let t433: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t432;
-        let t434: S = t424 * t433;
-        let t435: S = t13 - t434;
-        let t436: S = t435 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t437: S = ::mpc_runtime::Scalar::abs(t426);
-        let t438: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t437;
-        let t439: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t438;
-        let t440: S = t426 * t439;
-        let t441: S = t18 - t440;
-        let t442: S = t441 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t447: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t426;
-        let t448: S = t388 + t447;
-        let t449: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t436;
-        let t450: S = t394 + t449;
-        let t451: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t442;
-        let t452: S = t400 + t451;
-        let t453: S = ::mpc_runtime::Scalar::cos(t448);
-        let t454: S = t450 * t453;
-        let t455: S = ::mpc_runtime::Scalar::sin(t448);
-        let t456: S = t450 * t455;
-        let t457: S = ::mpc_runtime::Scalar::abs(t450);
-        let t458: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t457;
-        let t459: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t458;
-        let t460: S = t450 * t459;
-        let t461: S = t13 - t460;
-        let t462: S = t461 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t463: S = ::mpc_runtime::Scalar::abs(t452);
-        let t464: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t463;
-        let t465: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t464;
-        let t466: S = t452 * t465;
-        let t467: S = t18 - t466;
-        let t468: S = t467 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t473: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t452;
-        let t474: S = t388 + t473;
-        let t475: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t462;
-        let t476: S = t394 + t475;
-        let t477: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t468;
-        let t478: S = t400 + t477;
-        let t479: S = ::mpc_runtime::Scalar::cos(t474);
-        let t480: S = t476 * t479;
-        let t481: S = ::mpc_runtime::Scalar::sin(t474);
-        let t482: S = t476 * t481;
-        let t483: S = ::mpc_runtime::Scalar::abs(t476);
-        let t484: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t483;
-        let t485: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t484;
-        let t486: S = t476 * t485;
-        let t487: S = t13 - t486;
-        let t488: S = t487 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t489: S = ::mpc_runtime::Scalar::abs(t478);
-        let t490: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t489;
-        let t491: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t490;
-        let t492: S = t478 * t491;
-        let t493: S = t18 - t492;
-        let t494: S = t493 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t495: S = t428 + t454;
-        let t496: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t495;
-        let t497: S = t402 + t496;
-        let t498: S = t480 + t497;
-        let t499: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t498;
-        let t500: S = t376 + t499;
-        let t501: S = t430 + t456;
-        let t502: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t501;
-        let t503: S = t404 + t502;
-        let t504: S = t482 + t503;
-        let t505: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t504;
-        let t506: S = t382 + t505;
-        let t507: S = t426 + t452;
-        let t508: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t507;
-        let t509: S = t400 + t508;
-        let t510: S = t478 + t509;
-        let t511: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t510;
-        let t512: S = t388 + t511;
-        let t513: S = t436 + t462;
-        let t514: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t513;
-        let t515: S = t410 + t514;
-        let t516: S = t488 + t515;
-        let t517: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t516;
-        let t518: S = t394 + t517;
-        let t519: S = t442 + t468;
-        let t520: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t519;
-        let t521: S = t416 + t520;
-        let t522: S = t494 + t521;
-        let t523: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t522;
-        let t524: S = t400 + t523;
-        let t525: S = ::mpc_runtime::Scalar::cos(t512);
-        let t526: S = t518 * t525;
-        let t527: S = ::mpc_runtime::Scalar::sin(t512);
-        let t528: S = t518 * t527;
-        let t529: S = ::mpc_runtime::Scalar::abs(t518);
-        let t530: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t529;
-        let t531: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t530;
-        let t532: S = t518 * t531;
-        let t533: S = t13 - t532;
-        let t534: S = t533 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t535: S = ::mpc_runtime::Scalar::abs(t524);
-        let t536: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t535;
-        let t537: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t536;
-        let t538: S = t524 * t537;
-        let t539: S = t18 - t538;
-        let t540: S = t539 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t545: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t524;
-        let t546: S = t512 + t545;
-        let t547: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t534;
-        let t548: S = t518 + t547;
-        let t549: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t540;
-        let t550: S = t524 + t549;
-        let t551: S = ::mpc_runtime::Scalar::cos(t546);
-        let t552: S = t548 * t551;
-        let t553: S = ::mpc_runtime::Scalar::sin(t546);
-        let t554: S = t548 * t553;
-        let t555: S = ::mpc_runtime::Scalar::abs(t548);
-        let t556: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t555;
-        let t557: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t556;
-        let t558: S = t548 * t557;
-        let t559: S = t13 - t558;
-        let t560: S = t559 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t561: S = ::mpc_runtime::Scalar::abs(t550);
-        let t562: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t561;
-        let t563: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t562;
-        let t564: S = t550 * t563;
-        let t565: S = t18 - t564;
-        let t566: S = t565 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t571: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t550;
-        let t572: S = t512 + t571;
-        let t573: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t560;
-        let t574: S = t518 + t573;
-        let t575: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t566;
-        let t576: S = t524 + t575;
-        let t577: S = ::mpc_runtime::Scalar::cos(t572);
-        let t578: S = t574 * t577;
-        let t579: S = ::mpc_runtime::Scalar::sin(t572);
-        let t580: S = t574 * t579;
-        let t581: S = ::mpc_runtime::Scalar::abs(t574);
-        let t582: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t581;
-        let t583: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t582;
-        let t584: S = t574 * t583;
-        let t585: S = t13 - t584;
-        let t586: S = t585 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t587: S = ::mpc_runtime::Scalar::abs(t576);
-        let t588: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t587;
-        let t589: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t588;
-        let t590: S = t576 * t589;
-        let t591: S = t18 - t590;
-        let t592: S = t591 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t597: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t576;
-        let t598: S = t512 + t597;
-        let t599: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t586;
-        let t600: S = t518 + t599;
-        let t601: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t592;
-        let t602: S = t524 + t601;
-        let t603: S = ::mpc_runtime::Scalar::cos(t598);
-        let t604: S = t600 * t603;
-        let t605: S = ::mpc_runtime::Scalar::sin(t598);
-        let t606: S = t600 * t605;
-        let t607: S = ::mpc_runtime::Scalar::abs(t600);
-        let t608: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t607;
-        let t609: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t608;
-        let t610: S = t600 * t609;
-        let t611: S = t13 - t610;
-        let t612: S = t611 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t613: S = ::mpc_runtime::Scalar::abs(t602);
-        let t614: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t613;
-        let t615: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t614;
-        let t616: S = t602 * t615;
-        let t617: S = t18 - t616;
-        let t618: S = t617 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t619: S = t552 + t578;
-        let t620: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t619;
-        let t621: S = t526 + t620;
-        let t622: S = t604 + t621;
-        let t623: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t622;
-        let t624: S = t500 + t623;
-        let t625: S = t554 + t580;
-        let t626: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t625;
-        let t627: S = t528 + t626;
-        let t628: S = t606 + t627;
-        let t629: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t628;
-        let t630: S = t506 + t629;
-        let t631: S = t550 + t576;
-        let t632: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t631;
-        let t633: S = t524 + t632;
-        let t634: S = t602 + t633;
-        let t635: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t634;
-        let t636: S = t512 + t635;
-        let t637: S = t560 + t586;
-        let t638: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t637;
-        let t639: S = t534 + t638;
-        let t640: S = t612 + t639;
-        let t641: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t640;
-        let t642: S = t518 + t641;
-        let t643: S = t566 + t592;
-        let t644: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t643;
-        let t645: S = t540 + t644;
-        let t646: S = t618 + t645;
-        let t647: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t646;
-        let t648: S = t524 + t647;
-        [t624, t630, t636, t642, t648]
+        let t276: S = t144 + t275;
+        let t277: S = t190 + t218;
+        let t278: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t277;
+        let t279: S = t162 + t278;
+        let t280: S = t246 + t279;
+        let t281: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t280;
+        let t282: S = t150 + t281;
+        let t283: S = t202 + t230;
+        let t284: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t283;
+        let t285: S = t174 + t284;
+        let t286: S = t258 + t285;
+        let t287: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t286;
+        let t288: S = t156 + t287;
+        let t289: S = t208 + t236;
+        let t290: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t289;
+        let t291: S = t180 + t290;
+        let t292: S = t264 + t291;
+        let t293: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t292;
+        let t294: S = t162 + t293;
+        let t295: S = ::mpc_runtime::Scalar::cos(t282);
+        let t296: S = t288 * t295;
+        let t297: S = t11 + t296;
+        let t298: S = ::mpc_runtime::Scalar::sin(t282);
+        let t299: S = t288 * t298;
+        let t300: S = t12 + t299;
+        let t301: S = ::mpc_runtime::Scalar::abs(t288);
+        let t302: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t301;
+        let t303: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t302;
+        let t304: S = t288 * t303;
+        let t305: S = t15 - t304;
+        let t306: S = t305 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t307: S = ::mpc_runtime::Scalar::abs(t294);
+        let t308: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t307;
+        let t309: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t308;
+        let t310: S = t294 * t309;
+        let t311: S = t20 - t310;
+        let t312: S = t311 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t317: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t294;
+        let t318: S = t282 + t317;
+        let t319: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t306;
+        let t320: S = t288 + t319;
+        let t321: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t312;
+        let t322: S = t294 + t321;
+        let t323: S = ::mpc_runtime::Scalar::cos(t318);
+        let t324: S = t320 * t323;
+        let t325: S = t11 + t324;
+        let t326: S = ::mpc_runtime::Scalar::sin(t318);
+        let t327: S = t320 * t326;
+        let t328: S = t12 + t327;
+        let t329: S = ::mpc_runtime::Scalar::abs(t320);
+        let t330: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t329;
+        let t331: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t330;
+        let t332: S = t320 * t331;
+        let t333: S = t15 - t332;
+        let t334: S = t333 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t335: S = ::mpc_runtime::Scalar::abs(t322);
+        let t336: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t335;
+        let t337: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t336;
+        let t338: S = t322 * t337;
+        let t339: S = t20 - t338;
+        let t340: S = t339 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t345: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t322;
+        let t346: S = t282 + t345;
+        let t347: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t334;
+        let t348: S = t288 + t347;
+        let t349: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t340;
+        let t350: S = t294 + t349;
+        let t351: S = ::mpc_runtime::Scalar::cos(t346);
+        let t352: S = t348 * t351;
+        let t353: S = t11 + t352;
+        let t354: S = ::mpc_runtime::Scalar::sin(t346);
+        let t355: S = t348 * t354;
+        let t356: S = t12 + t355;
+        let t357: S = ::mpc_runtime::Scalar::abs(t348);
+        let t358: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t357;
+        let t359: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t358;
+        let t360: S = t348 * t359;
+        let t361: S = t15 - t360;
+        let t362: S = t361 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t363: S = ::mpc_runtime::Scalar::abs(t350);
+        let t364: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t363;
+        let t365: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t364;
+        let t366: S = t350 * t365;
+        let t367: S = t20 - t366;
+        let t368: S = t367 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t373: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t350;
+        let t374: S = t282 + t373;
+        let t375: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t362;
+        let t376: S = t288 + t375;
+        let t377: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t368;
+        let t378: S = t294 + t377;
+        let t379: S = ::mpc_runtime::Scalar::cos(t374);
+        let t380: S = t376 * t379;
+        let t381: S = t11 + t380;
+        let t382: S = ::mpc_runtime::Scalar::sin(t374);
+        let t383: S = t376 * t382;
+        let t384: S = t12 + t383;
+        let t385: S = ::mpc_runtime::Scalar::abs(t376);
+        let t386: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t385;
+        let t387: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t386;
+        let t388: S = t376 * t387;
+        let t389: S = t15 - t388;
+        let t390: S = t389 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t391: S = ::mpc_runtime::Scalar::abs(t378);
+        let t392: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t391;
+        let t393: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t392;
+        let t394: S = t378 * t393;
+        let t395: S = t20 - t394;
+        let t396: S = t395 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t397: S = t325 + t353;
+        let t398: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t397;
+        let t399: S = t297 + t398;
+        let t400: S = t381 + t399;
+        let t401: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t400;
+        let t402: S = t270 + t401;
+        let t403: S = t328 + t356;
+        let t404: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t403;
+        let t405: S = t300 + t404;
+        let t406: S = t384 + t405;
+        let t407: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t406;
+        let t408: S = t276 + t407;
+        let t409: S = t322 + t350;
+        let t410: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t409;
+        let t411: S = t294 + t410;
+        let t412: S = t378 + t411;
+        let t413: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t412;
+        let t414: S = t282 + t413;
+        let t415: S = t334 + t362;
+        let t416: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t415;
+        let t417: S = t306 + t416;
+        let t418: S = t390 + t417;
+        let t419: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t418;
+        let t420: S = t288 + t419;
+        let t421: S = t340 + t368;
+        let t422: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t421;
+        let t423: S = t312 + t422;
+        let t424: S = t396 + t423;
+        let t425: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t424;
+        let t426: S = t294 + t425;
+        let t427: S = ::mpc_runtime::Scalar::cos(t414);
+        let t428: S = t420 * t427;
+        let t429: S = t11 + t428;
+        let t430: S = ::mpc_runtime::Scalar::sin(t414);
+        let t431: S = t420 * t430;
+        let t432: S = t12 + t431;
+        let t433: S = ::mpc_runtime::Scalar::abs(t420);
+        let t434: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t433;
+        let t435: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t434;
+        let t436: S = t420 * t435;
+        let t437: S = t15 - t436;
+        let t438: S = t437 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t439: S = ::mpc_runtime::Scalar::abs(t426);
+        let t440: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t439;
+        let t441: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t440;
+        let t442: S = t426 * t441;
+        let t443: S = t20 - t442;
+        let t444: S = t443 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t449: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t426;
+        let t450: S = t414 + t449;
+        let t451: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t438;
+        let t452: S = t420 + t451;
+        let t453: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t444;
+        let t454: S = t426 + t453;
+        let t455: S = ::mpc_runtime::Scalar::cos(t450);
+        let t456: S = t452 * t455;
+        let t457: S = t11 + t456;
+        let t458: S = ::mpc_runtime::Scalar::sin(t450);
+        let t459: S = t452 * t458;
+        let t460: S = t12 + t459;
+        let t461: S = ::mpc_runtime::Scalar::abs(t452);
+        let t462: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t461;
+        let t463: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t462;
+        let t464: S = t452 * t463;
+        let t465: S = t15 - t464;
+        let t466: S = t465 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t467: S = ::mpc_runtime::Scalar::abs(t454);
+        let t468: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t467;
+        let t469: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t468;
+        let t470: S = t454 * t469;
+        let t471: S = t20 - t470;
+        let t472: S = t471 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t477: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t454;
+        let t478: S = t414 + t477;
+        let t479: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t466;
+        let t480: S = t420 + t479;
+        let t481: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t472;
+        let t482: S = t426 + t481;
+        let t483: S = ::mpc_runtime::Scalar::cos(t478);
+        let t484: S = t480 * t483;
+        let t485: S = t11 + t484;
+        let t486: S = ::mpc_runtime::Scalar::sin(t478);
+        let t487: S = t480 * t486;
+        let t488: S = t12 + t487;
+        let t489: S = ::mpc_runtime::Scalar::abs(t480);
+        let t490: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t489;
+        let t491: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t490;
+        let t492: S = t480 * t491;
+        let t493: S = t15 - t492;
+        let t494: S = t493 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t495: S = ::mpc_runtime::Scalar::abs(t482);
+        let t496: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t495;
+        let t497: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t496;
+        let t498: S = t482 * t497;
+        let t499: S = t20 - t498;
+        let t500: S = t499 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t505: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t482;
+        let t506: S = t414 + t505;
+        let t507: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t494;
+        let t508: S = t420 + t507;
+        let t509: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t500;
+        let t510: S = t426 + t509;
+        let t511: S = ::mpc_runtime::Scalar::cos(t506);
+        let t512: S = t508 * t511;
+        let t513: S = t11 + t512;
+        let t514: S = ::mpc_runtime::Scalar::sin(t506);
+        let t515: S = t508 * t514;
+        let t516: S = t12 + t515;
+        let t517: S = ::mpc_runtime::Scalar::abs(t508);
+        let t518: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t517;
+        let t519: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t518;
+        let t520: S = t508 * t519;
+        let t521: S = t15 - t520;
+        let t522: S = t521 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t523: S = ::mpc_runtime::Scalar::abs(t510);
+        let t524: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t523;
+        let t525: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t524;
+        let t526: S = t510 * t525;
+        let t527: S = t20 - t526;
+        let t528: S = t527 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t529: S = t457 + t485;
+        let t530: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t529;
+        let t531: S = t429 + t530;
+        let t532: S = t513 + t531;
+        let t533: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t532;
+        let t534: S = t402 + t533;
+        let t535: S = t460 + t488;
+        let t536: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t535;
+        let t537: S = t432 + t536;
+        let t538: S = t516 + t537;
+        let t539: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t538;
+        let t540: S = t408 + t539;
+        let t541: S = t454 + t482;
+        let t542: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t541;
+        let t543: S = t426 + t542;
+        let t544: S = t510 + t543;
+        let t545: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t544;
+        let t546: S = t414 + t545;
+        let t547: S = t466 + t494;
+        let t548: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t547;
+        let t549: S = t438 + t548;
+        let t550: S = t522 + t549;
+        let t551: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t550;
+        let t552: S = t420 + t551;
+        let t553: S = t472 + t500;
+        let t554: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t553;
+        let t555: S = t444 + t554;
+        let t556: S = t528 + t555;
+        let t557: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t556;
+        let t558: S = t426 + t557;
+        let t559: S = ::mpc_runtime::Scalar::cos(t546);
+        let t560: S = t552 * t559;
+        let t561: S = t11 + t560;
+        let t562: S = ::mpc_runtime::Scalar::sin(t546);
+        let t563: S = t552 * t562;
+        let t564: S = t12 + t563;
+        let t565: S = ::mpc_runtime::Scalar::abs(t552);
+        let t566: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t565;
+        let t567: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t566;
+        let t568: S = t552 * t567;
+        let t569: S = t15 - t568;
+        let t570: S = t569 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t571: S = ::mpc_runtime::Scalar::abs(t558);
+        let t572: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t571;
+        let t573: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t572;
+        let t574: S = t558 * t573;
+        let t575: S = t20 - t574;
+        let t576: S = t575 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t581: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t558;
+        let t582: S = t546 + t581;
+        let t583: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t570;
+        let t584: S = t552 + t583;
+        let t585: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t576;
+        let t586: S = t558 + t585;
+        let t587: S = ::mpc_runtime::Scalar::cos(t582);
+        let t588: S = t584 * t587;
+        let t589: S = t11 + t588;
+        let t590: S = ::mpc_runtime::Scalar::sin(t582);
+        let t591: S = t584 * t590;
+        let t592: S = t12 + t591;
+        let t593: S = ::mpc_runtime::Scalar::abs(t584);
+        let t594: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t593;
+        let t595: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t594;
+        let t596: S = t584 * t595;
+        let t597: S = t15 - t596;
+        let t598: S = t597 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t599: S = ::mpc_runtime::Scalar::abs(t586);
+        let t600: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t599;
+        let t601: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t600;
+        let t602: S = t586 * t601;
+        let t603: S = t20 - t602;
+        let t604: S = t603 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t609: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t586;
+        let t610: S = t546 + t609;
+        let t611: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t598;
+        let t612: S = t552 + t611;
+        let t613: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t604;
+        let t614: S = t558 + t613;
+        let t615: S = ::mpc_runtime::Scalar::cos(t610);
+        let t616: S = t612 * t615;
+        let t617: S = t11 + t616;
+        let t618: S = ::mpc_runtime::Scalar::sin(t610);
+        let t619: S = t612 * t618;
+        let t620: S = t12 + t619;
+        let t621: S = ::mpc_runtime::Scalar::abs(t612);
+        let t622: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t621;
+        let t623: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t622;
+        let t624: S = t612 * t623;
+        let t625: S = t15 - t624;
+        let t626: S = t625 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t627: S = ::mpc_runtime::Scalar::abs(t614);
+        let t628: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t627;
+        let t629: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t628;
+        let t630: S = t614 * t629;
+        let t631: S = t20 - t630;
+        let t632: S = t631 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t637: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t614;
+        let t638: S = t546 + t637;
+        let t639: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t626;
+        let t640: S = t552 + t639;
+        let t641: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t632;
+        let t642: S = t558 + t641;
+        let t643: S = ::mpc_runtime::Scalar::cos(t638);
+        let t644: S = t640 * t643;
+        let t645: S = t11 + t644;
+        let t646: S = ::mpc_runtime::Scalar::sin(t638);
+        let t647: S = t640 * t646;
+        let t648: S = t12 + t647;
+        let t649: S = ::mpc_runtime::Scalar::abs(t640);
+        let t650: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t649;
+        let t651: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t650;
+        let t652: S = t640 * t651;
+        let t653: S = t15 - t652;
+        let t654: S = t653 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t655: S = ::mpc_runtime::Scalar::abs(t642);
+        let t656: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t655;
+        let t657: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t656;
+        let t658: S = t642 * t657;
+        let t659: S = t20 - t658;
+        let t660: S = t659 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t661: S = t589 + t617;
+        let t662: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t661;
+        let t663: S = t561 + t662;
+        let t664: S = t645 + t663;
+        let t665: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t664;
+        let t666: S = t534 + t665;
+        let t667: S = t592 + t620;
+        let t668: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t667;
+        let t669: S = t564 + t668;
+        let t670: S = t648 + t669;
+        let t671: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t670;
+        let t672: S = t540 + t671;
+        let t673: S = t586 + t614;
+        let t674: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t673;
+        let t675: S = t558 + t674;
+        let t676: S = t642 + t675;
+        let t677: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t676;
+        let t678: S = t546 + t677;
+        let t679: S = t598 + t626;
+        let t680: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t679;
+        let t681: S = t570 + t680;
+        let t682: S = t654 + t681;
+        let t683: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t682;
+        let t684: S = t552 + t683;
+        let t685: S = t604 + t632;
+        let t686: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t685;
+        let t687: S = t576 + t686;
+        let t688: S = t660 + t687;
+        let t689: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t688;
+        let t690: S = t558 + t689;
+        [t666, t672, t678, t684, t690]
     }
     /// The declared outputs.
     #[allow(unused_variables, clippy::all)]
     pub fn outputs<S: ::mpc_runtime::Scalar>(
         x: &[S; 5usize],
-        p: &[S; 2usize],
+        p: &[S; 4usize],
     ) -> [S; 0usize] {
         []
     }
@@ -865,7 +919,7 @@ impl AsrTrackerRti {
     pub fn linearize<S: ::mpc_runtime::Scalar>(
         x: &[S; 5usize],
         u: &[S; 4usize],
-        p: &[S; 2usize],
+        p: &[S; 4usize],
     ) -> ([S; 5usize], [S; 29usize]) {
         let t0: S = x[0usize];
         let t1: S = x[1usize];
@@ -876,2807 +930,2783 @@ impl AsrTrackerRti {
         let t6: S = u[1usize];
         let t7: S = u[2usize];
         let t8: S = u[3usize];
-        let t11: S = t5 + t6;
-        let t12: S = t7 + t11;
-        let t13: S = t8 + t12;
-        let t15: S = t7 + t8;
-        let t16: S = t15 - t5;
-        let t17: S = t16 - t6;
-        let t18: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t17;
-        let t19: S = ::mpc_runtime::Scalar::cos(t2);
-        let t20: S = t3 * t19;
-        let t21: S = ::mpc_runtime::Scalar::sin(t2);
+        let t11: S = p[2usize];
+        let t12: S = p[3usize];
+        let t13: S = t5 + t6;
+        let t14: S = t7 + t13;
+        let t15: S = t8 + t14;
+        let t17: S = t7 + t8;
+        let t18: S = t17 - t5;
+        let t19: S = t18 - t6;
+        let t20: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t19;
+        let t21: S = ::mpc_runtime::Scalar::cos(t2);
         let t22: S = t3 * t21;
-        let t25: S = ::mpc_runtime::Scalar::abs(t3);
-        let t26: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t25;
-        let t27: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t26;
-        let t28: S = t3 * t27;
-        let t29: S = t13 - t28;
-        let t31: S = t29 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t34: S = ::mpc_runtime::Scalar::abs(t4);
-        let t35: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t34;
-        let t36: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t35;
-        let t37: S = t4 * t36;
-        let t38: S = t18 - t37;
-        let t40: S = t38 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t46: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.005);
-        let t47: S = t2 + t46;
-        let t48: S = t31 * <S as ::mpc_runtime::Scalar>::constant(0.005);
-        let t49: S = t3 + t48;
-        let t50: S = t40 * <S as ::mpc_runtime::Scalar>::constant(0.005);
-        let t51: S = t4 + t50;
-        let t52: S = ::mpc_runtime::Scalar::cos(t47);
-        let t53: S = t49 * t52;
-        let t54: S = ::mpc_runtime::Scalar::sin(t47);
-        let t55: S = t49 * t54;
-        let t56: S = ::mpc_runtime::Scalar::abs(t49);
-        let t57: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t56;
-        let t58: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t57;
-        let t59: S = t49 * t58;
-        let t60: S = t13 - t59;
-        let t61: S = t60 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t62: S = ::mpc_runtime::Scalar::abs(t51);
-        let t63: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t62;
-        let t64: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t63;
-        let t65: S = t51 * t64;
-        let t66: S = t18 - t65;
-        let t67: S = t66 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t72: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t51;
-        let t73: S = t2 + t72;
-        let t74: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t61;
-        let t75: S = t3 + t74;
-        let t76: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t67;
-        let t77: S = t4 + t76;
-        let t78: S = ::mpc_runtime::Scalar::cos(t73);
-        let t79: S = t75 * t78;
-        let t80: S = ::mpc_runtime::Scalar::sin(t73);
-        let t81: S = t75 * t80;
-        let t82: S = ::mpc_runtime::Scalar::abs(t75);
-        let t83: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t82;
-        let t84: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t83;
-        let t85: S = t75 * t84;
-        let t86: S = t13 - t85;
-        let t87: S = t86 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t88: S = ::mpc_runtime::Scalar::abs(t77);
-        let t89: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t88;
-        let t90: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t89;
-        let t91: S = t77 * t90;
-        let t92: S = t18 - t91;
-        let t93: S = t92 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t99: S = t77 * <S as ::mpc_runtime::Scalar>::constant(0.01);
-        let t100: S = t2 + t99;
-        let t101: S = t87 * <S as ::mpc_runtime::Scalar>::constant(0.01);
-        let t102: S = t3 + t101;
-        let t103: S = t93 * <S as ::mpc_runtime::Scalar>::constant(0.01);
-        let t104: S = t4 + t103;
-        let t105: S = ::mpc_runtime::Scalar::cos(t100);
-        let t106: S = t102 * t105;
-        let t107: S = ::mpc_runtime::Scalar::sin(t100);
-        let t108: S = t102 * t107;
-        let t109: S = ::mpc_runtime::Scalar::abs(t102);
-        let t110: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t109;
-        let t111: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t110;
-        let t112: S = t102 * t111;
-        let t113: S = t13 - t112;
-        let t114: S = t113 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t115: S = ::mpc_runtime::Scalar::abs(t104);
-        let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t115;
-        let t117: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t116;
-        let t118: S = t104 * t117;
-        let t119: S = t18 - t118;
-        let t120: S = t119 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t121: S = t53 + t79;
-        let t123: S = t121 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t124: S = t20 + t123;
-        let t125: S = t106 + t124;
-        let t127: S = t125
+        let t23: S = t11 + t22;
+        let t24: S = ::mpc_runtime::Scalar::sin(t2);
+        let t25: S = t3 * t24;
+        let t26: S = t12 + t25;
+        let t29: S = ::mpc_runtime::Scalar::abs(t3);
+        let t30: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t29;
+        let t31: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t30;
+        let t32: S = t3 * t31;
+        let t33: S = t15 - t32;
+        let t35: S = t33 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t38: S = ::mpc_runtime::Scalar::abs(t4);
+        let t39: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t38;
+        let t40: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t39;
+        let t41: S = t4 * t40;
+        let t42: S = t20 - t41;
+        let t44: S = t42 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t50: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.005);
+        let t51: S = t2 + t50;
+        let t52: S = t35 * <S as ::mpc_runtime::Scalar>::constant(0.005);
+        let t53: S = t3 + t52;
+        let t54: S = t44 * <S as ::mpc_runtime::Scalar>::constant(0.005);
+        let t55: S = t4 + t54;
+        let t56: S = ::mpc_runtime::Scalar::cos(t51);
+        let t57: S = t53 * t56;
+        let t58: S = t11 + t57;
+        let t59: S = ::mpc_runtime::Scalar::sin(t51);
+        let t60: S = t53 * t59;
+        let t61: S = t12 + t60;
+        let t62: S = ::mpc_runtime::Scalar::abs(t53);
+        let t63: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t62;
+        let t64: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t63;
+        let t65: S = t53 * t64;
+        let t66: S = t15 - t65;
+        let t67: S = t66 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t68: S = ::mpc_runtime::Scalar::abs(t55);
+        let t69: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t68;
+        let t70: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t69;
+        let t71: S = t55 * t70;
+        let t72: S = t20 - t71;
+        let t73: S = t72 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t78: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t55;
+        let t79: S = t2 + t78;
+        let t80: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t67;
+        let t81: S = t3 + t80;
+        let t82: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t73;
+        let t83: S = t4 + t82;
+        let t84: S = ::mpc_runtime::Scalar::cos(t79);
+        let t85: S = t81 * t84;
+        let t86: S = t11 + t85;
+        let t87: S = ::mpc_runtime::Scalar::sin(t79);
+        let t88: S = t81 * t87;
+        let t89: S = t12 + t88;
+        let t90: S = ::mpc_runtime::Scalar::abs(t81);
+        let t91: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t90;
+        let t92: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t91;
+        let t93: S = t81 * t92;
+        let t94: S = t15 - t93;
+        let t95: S = t94 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t96: S = ::mpc_runtime::Scalar::abs(t83);
+        let t97: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t96;
+        let t98: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t97;
+        let t99: S = t83 * t98;
+        let t100: S = t20 - t99;
+        let t101: S = t100 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t107: S = t83 * <S as ::mpc_runtime::Scalar>::constant(0.01);
+        let t108: S = t2 + t107;
+        let t109: S = t95 * <S as ::mpc_runtime::Scalar>::constant(0.01);
+        let t110: S = t3 + t109;
+        let t111: S = t101 * <S as ::mpc_runtime::Scalar>::constant(0.01);
+        let t112: S = t4 + t111;
+        let t113: S = ::mpc_runtime::Scalar::cos(t108);
+        let t114: S = t110 * t113;
+        let t115: S = t11 + t114;
+        let t116: S = ::mpc_runtime::Scalar::sin(t108);
+        let t117: S = t110 * t116;
+        let t118: S = t12 + t117;
+        let t119: S = ::mpc_runtime::Scalar::abs(t110);
+        let t120: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t119;
+        let t121: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t120;
+        let t122: S = t110 * t121;
+        let t123: S = t15 - t122;
+        let t124: S = t123 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t125: S = ::mpc_runtime::Scalar::abs(t112);
+        let t126: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t125;
+        let t127: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t126;
+        let t128: S = t112 * t127;
+        let t129: S = t20 - t128;
+        let t130: S = t129 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t131: S = t58 + t86;
+        let t133: S = t131 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t134: S = t23 + t133;
+        let t135: S = t115 + t134;
+        let t137: S = t135
             * <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668);
-        let t128: S = t0 + t127;
-        let t129: S = t55 + t81;
-        let t130: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t129;
-        let t131: S = t22 + t130;
-        let t132: S = t108 + t131;
-        let t133: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t132;
-        let t134: S = t1 + t133;
-        let t135: S = t51 + t77;
-        let t136: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t135;
-        let t137: S = t4 + t136;
-        let t138: S = t104 + t137;
-        let t139: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t138;
-        let t140: S = t2 + t139;
-        let t141: S = t61 + t87;
-        let t142: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t141;
-        let t143: S = t31 + t142;
-        let t144: S = t114 + t143;
-        let t145: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t144;
-        let t146: S = t3 + t145;
-        let t147: S = t67 + t93;
-        let t148: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t147;
-        let t149: S = t40 + t148;
-        let t150: S = t120 + t149;
-        let t151: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t150;
-        let t152: S = t4 + t151;
-        let t153: S = ::mpc_runtime::Scalar::cos(t140);
-        let t154: S = t146 * t153;
-        let t155: S = ::mpc_runtime::Scalar::sin(t140);
-        let t156: S = t146 * t155;
-        let t157: S = ::mpc_runtime::Scalar::abs(t146);
-        let t158: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t157;
-        let t159: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t158;
-        let t160: S = t146 * t159;
-        let t161: S = t13 - t160;
-        let t162: S = t161 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t163: S = ::mpc_runtime::Scalar::abs(t152);
-        let t164: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t163;
-        let t165: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t164;
-        let t166: S = t152 * t165;
-        let t167: S = t18 - t166;
-        let t168: S = t167 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t173: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t152;
-        let t174: S = t140 + t173;
-        let t175: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t162;
-        let t176: S = t146 + t175;
-        let t177: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t168;
-        let t178: S = t152 + t177;
-        let t179: S = ::mpc_runtime::Scalar::cos(t174);
-        let t180: S = t176 * t179;
-        let t181: S = ::mpc_runtime::Scalar::sin(t174);
-        let t182: S = t176 * t181;
-        let t183: S = ::mpc_runtime::Scalar::abs(t176);
-        let t184: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t183;
-        let t185: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t184;
-        let t186: S = t176 * t185;
-        let t187: S = t13 - t186;
-        let t188: S = t187 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t189: S = ::mpc_runtime::Scalar::abs(t178);
-        let t190: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t189;
-        let t191: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t190;
-        let t192: S = t178 * t191;
-        let t193: S = t18 - t192;
-        let t194: S = t193 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t199: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t178;
-        let t200: S = t140 + t199;
-        let t201: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t188;
-        let t202: S = t146 + t201;
-        let t203: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t194;
-        let t204: S = t152 + t203;
-        let t205: S = ::mpc_runtime::Scalar::cos(t200);
-        let t206: S = t202 * t205;
-        let t207: S = ::mpc_runtime::Scalar::sin(t200);
-        let t208: S = t202 * t207;
-        let t209: S = ::mpc_runtime::Scalar::abs(t202);
-        let t210: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t209;
-        let t211: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t210;
-        let t212: S = t202 * t211;
-        let t213: S = t13 - t212;
-        let t214: S = t213 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t215: S = ::mpc_runtime::Scalar::abs(t204);
-        let t216: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t215;
-        let t217: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t216;
-        let t218: S = t204 * t217;
-        let t219: S = t18 - t218;
-        let t220: S = t219 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t225: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t204;
-        let t226: S = t140 + t225;
-        let t227: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t214;
-        let t228: S = t146 + t227;
-        let t229: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t220;
-        let t230: S = t152 + t229;
-        let t231: S = ::mpc_runtime::Scalar::cos(t226);
-        let t232: S = t228 * t231;
-        let t233: S = ::mpc_runtime::Scalar::sin(t226);
-        let t234: S = t228 * t233;
-        let t235: S = ::mpc_runtime::Scalar::abs(t228);
-        let t236: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t235;
-        let t237: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t236;
-        let t238: S = t228 * t237;
-        let t239: S = t13 - t238;
-        let t240: S = t239 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t241: S = ::mpc_runtime::Scalar::abs(t230);
-        let t242: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t241;
-        let t243: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t242;
-        let t244: S = t230 * t243;
-        let t245: S = t18 - t244;
-        let t246: S = t245 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t247: S = t180 + t206;
-        let t248: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t247;
-        let t249: S = t154 + t248;
-        let t250: S = t232 + t249;
-        let t251: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t250;
-        let t252: S = t128 + t251;
-        let t253: S = t182 + t208;
-        let t254: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t253;
-        let t255: S = t156 + t254;
-        let t256: S = t234 + t255;
-        let t257: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t256;
-        let t258: S = t134 + t257;
-        let t259: S = t178 + t204;
-        let t260: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t259;
-        let t261: S = t152 + t260;
-        let t262: S = t230 + t261;
-        let t263: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t262;
-        let t264: S = t140 + t263;
-        let t265: S = t188 + t214;
+        let t138: S = t0 + t137;
+        let t139: S = t61 + t89;
+        let t140: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t139;
+        let t141: S = t26 + t140;
+        let t142: S = t118 + t141;
+        let t143: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t142;
+        let t144: S = t1 + t143;
+        let t145: S = t55 + t83;
+        let t146: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t145;
+        let t147: S = t4 + t146;
+        let t148: S = t112 + t147;
+        let t149: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t148;
+        let t150: S = t2 + t149;
+        let t151: S = t67 + t95;
+        let t152: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t151;
+        let t153: S = t35 + t152;
+        let t154: S = t124 + t153;
+        let t155: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t154;
+        let t156: S = t3 + t155;
+        let t157: S = t73 + t101;
+        let t158: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t157;
+        let t159: S = t44 + t158;
+        let t160: S = t130 + t159;
+        let t161: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t160;
+        let t162: S = t4 + t161;
+        let t163: S = ::mpc_runtime::Scalar::cos(t150);
+        let t164: S = t156 * t163;
+        let t165: S = t11 + t164;
+        let t166: S = ::mpc_runtime::Scalar::sin(t150);
+        let t167: S = t156 * t166;
+        let t168: S = t12 + t167;
+        let t169: S = ::mpc_runtime::Scalar::abs(t156);
+        let t170: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t169;
+        let t171: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t170;
+        let t172: S = t156 * t171;
+        let t173: S = t15 - t172;
+        let t174: S = t173 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t175: S = ::mpc_runtime::Scalar::abs(t162);
+        let t176: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t175;
+        let t177: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t176;
+        let t178: S = t162 * t177;
+        let t179: S = t20 - t178;
+        let t180: S = t179 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t185: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t162;
+        let t186: S = t150 + t185;
+        let t187: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t174;
+        let t188: S = t156 + t187;
+        let t189: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t180;
+        let t190: S = t162 + t189;
+        let t191: S = ::mpc_runtime::Scalar::cos(t186);
+        let t192: S = t188 * t191;
+        let t193: S = t11 + t192;
+        let t194: S = ::mpc_runtime::Scalar::sin(t186);
+        let t195: S = t188 * t194;
+        let t196: S = t12 + t195;
+        let t197: S = ::mpc_runtime::Scalar::abs(t188);
+        let t198: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t197;
+        let t199: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t198;
+        let t200: S = t188 * t199;
+        let t201: S = t15 - t200;
+        let t202: S = t201 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t203: S = ::mpc_runtime::Scalar::abs(t190);
+        let t204: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t203;
+        let t205: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t204;
+        let t206: S = t190 * t205;
+        let t207: S = t20 - t206;
+        let t208: S = t207 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t213: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t190;
+        let t214: S = t150 + t213;
+        let t215: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t202;
+        let t216: S = t156 + t215;
+        let t217: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t208;
+        let t218: S = t162 + t217;
+        let t219: S = ::mpc_runtime::Scalar::cos(t214);
+        let t220: S = t216 * t219;
+        let t221: S = t11 + t220;
+        let t222: S = ::mpc_runtime::Scalar::sin(t214);
+        let t223: S = t216 * t222;
+        let t224: S = t12 + t223;
+        let t225: S = ::mpc_runtime::Scalar::abs(t216);
+        let t226: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t225;
+        let t227: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t226;
+        let t228: S = t216 * t227;
+        let t229: S = t15 - t228;
+        let t230: S = t229 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t231: S = ::mpc_runtime::Scalar::abs(t218);
+        let t232: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t231;
+        let t233: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t232;
+        let t234: S = t218 * t233;
+        let t235: S = t20 - t234;
+        let t236: S = t235 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t241: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t218;
+        let t242: S = t150 + t241;
+        let t243: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t230;
+        let t244: S = t156 + t243;
+        let t245: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t236;
+        let t246: S = t162 + t245;
+        let t247: S = ::mpc_runtime::Scalar::cos(t242);
+        let t248: S = t244 * t247;
+        let t249: S = t11 + t248;
+        let t250: S = ::mpc_runtime::Scalar::sin(t242);
+        let t251: S = t244 * t250;
+        let t252: S = t12 + t251;
+        let t253: S = ::mpc_runtime::Scalar::abs(t244);
+        let t254: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t253;
+        let t255: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t254;
+        let t256: S = t244 * t255;
+        let t257: S = t15 - t256;
+        let t258: S = t257 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t259: S = ::mpc_runtime::Scalar::abs(t246);
+        let t260: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t259;
+        let t261: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t260;
+        let t262: S = t246 * t261;
+        let t263: S = t20 - t262;
+        let t264: S = t263 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t265: S = t193 + t221;
         let t266: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t265;
-        let t267: S = t162 + t266;
-        let t268: S = t240 + t267;
+        let t267: S = t165 + t266;
+        let t268: S = t249 + t267;
         let t269: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
             * t268;
-        let t270: S = t146 + t269;
-        let t271: S = t194 + t220;
+        let t270: S = t138 + t269;
+        let t271: S = t196 + t224;
         let t272: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t271;
         let t273: S = t168 + t272;
-        let t274: S = t246 + t273;
+        let t274: S = t252 + t273;
         let t275: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
             * t274;
-        let t276: S = t152 + t275;
-        let t277: S = ::mpc_runtime::Scalar::cos(t264);
-        let t278: S = t270 * t277;
-        let t279: S = ::mpc_runtime::Scalar::sin(t264);
-        let t280: S = t270 * t279;
-        let t281: S = ::mpc_runtime::Scalar::abs(t270);
-        let t282: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t281;
-        let t283: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t282;
-        let t284: S = t270 * t283;
-        let t285: S = t13 - t284;
-        let t286: S = t285 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t287: S = ::mpc_runtime::Scalar::abs(t276);
-        let t288: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t287;
-        let t289: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t288;
-        let t290: S = t276 * t289;
-        let t291: S = t18 - t290;
-        let t292: S = t291 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t297: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t276;
-        let t298: S = t264 + t297;
-        let t299: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t286;
-        let t300: S = t270 + t299;
-        let t301: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t292;
-        let t302: S = t276 + t301;
-        let t303: S = ::mpc_runtime::Scalar::cos(t298);
-        let t304: S = t300 * t303;
-        let t305: S = ::mpc_runtime::Scalar::sin(t298);
-        let t306: S = t300 * t305;
-        let t307: S = ::mpc_runtime::Scalar::abs(t300);
-        let t308: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t307;
-        let t309: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t308;
-        let t310: S = t300 * t309;
-        let t311: S = t13 - t310;
-        let t312: S = t311 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t313: S = ::mpc_runtime::Scalar::abs(t302);
-        let t314: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t313;
-        let t315: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t314;
-        let t316: S = t302 * t315;
-        let t317: S = t18 - t316;
-        let t318: S = t317 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t323: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t302;
-        let t324: S = t264 + t323;
-        let t325: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t312;
-        let t326: S = t270 + t325;
-        let t327: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t318;
-        let t328: S = t276 + t327;
-        let t329: S = ::mpc_runtime::Scalar::cos(t324);
-        let t330: S = t326 * t329;
-        let t331: S = ::mpc_runtime::Scalar::sin(t324);
-        let t332: S = t326 * t331;
-        let t333: S = ::mpc_runtime::Scalar::abs(t326);
-        let t334: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t333;
-        let t335: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t334;
-        let t336: S = t326 * t335;
-        let t337: S = t13 - t336;
-        let t338: S = t337 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t339: S = ::mpc_runtime::Scalar::abs(t328);
-        let t340: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t339;
-        let t341: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t340;
-        let t342: S = t328 * t341;
-        let t343: S = t18 - t342;
-        let t344: S = t343 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t349: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t328;
-        let t350: S = t264 + t349;
-        let t351: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t338;
-        let t352: S = t270 + t351;
-        let t353: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t344;
-        let t354: S = t276 + t353;
-        let t355: S = ::mpc_runtime::Scalar::cos(t350);
-        let t356: S = t352 * t355;
-        let t357: S = ::mpc_runtime::Scalar::sin(t350);
-        let t358: S = t352 * t357;
-        let t359: S = ::mpc_runtime::Scalar::abs(t352);
-        let t360: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t359;
-        let t361: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t360;
-        let t362: S = t352 * t361;
-        let t363: S = t13 - t362;
-        let t364: S = t363 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t365: S = ::mpc_runtime::Scalar::abs(t354);
-        let t366: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t365;
-        let t367: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t366;
-        let t368: S = t354 * t367;
-        let t369: S = t18 - t368;
-        let t370: S = t369 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t371: S = t304 + t330;
-        let t372: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t371;
-        let t373: S = t278 + t372;
-        let t374: S = t356 + t373;
-        let t375: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t374;
-        let t376: S = t252 + t375;
-        let t377: S = t306 + t332;
-        let t378: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t377;
-        let t379: S = t280 + t378;
-        let t380: S = t358 + t379;
-        let t381: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t380;
-        let t382: S = t258 + t381;
-        let t383: S = t302 + t328;
-        let t384: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t383;
-        let t385: S = t276 + t384;
-        let t386: S = t354 + t385;
-        let t387: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t386;
-        let t388: S = t264 + t387;
-        let t389: S = t312 + t338;
-        let t390: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t389;
-        let t391: S = t286 + t390;
-        let t392: S = t364 + t391;
-        let t393: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t392;
-        let t394: S = t270 + t393;
-        let t395: S = t318 + t344;
-        let t396: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t395;
-        let t397: S = t292 + t396;
-        let t398: S = t370 + t397;
-        let t399: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t398;
-        let t400: S = t276 + t399;
-        let t401: S = ::mpc_runtime::Scalar::cos(t388);
-        let t402: S = t394 * t401;
-        let t403: S = ::mpc_runtime::Scalar::sin(t388);
-        let t404: S = t394 * t403;
-        let t405: S = ::mpc_runtime::Scalar::abs(t394);
-        let t406: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t405;
-        let t407: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t406;
-        let t408: S = t394 * t407;
-        let t409: S = t13 - t408;
-        let t410: S = t409 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t411: S = ::mpc_runtime::Scalar::abs(t400);
-        let t412: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t411;
-        let t413: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t412;
-        let t414: S = t400 * t413;
-        let t415: S = t18 - t414;
-        let t416: S = t415 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t421: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t400;
-        let t422: S = t388 + t421;
-        let t423: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t410;
-        let t424: S = t394 + t423;
-        let t425: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t416;
-        let t426: S = t400 + t425;
-        let t427: S = ::mpc_runtime::Scalar::cos(t422);
-        let t428: S = t424 * t427;
-        let t429: S = ::mpc_runtime::Scalar::sin(t422);
-        let t430: S = t424 * t429;
-        let t431: S = ::mpc_runtime::Scalar::abs(t424);
-        let t432: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t431;
-        let t433: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t432;
-        let t434: S = t424 * t433;
-        let t435: S = t13 - t434;
-        let t436: S = t435 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t437: S = ::mpc_runtime::Scalar::abs(t426);
-        let t438: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t437;
-        let t439: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t438;
-        let t440: S = t426 * t439;
-        let t441: S = t18 - t440;
-        let t442: S = t441 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t447: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t426;
-        let t448: S = t388 + t447;
-        let t449: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t436;
-        let t450: S = t394 + t449;
-        let t451: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t442;
-        let t452: S = t400 + t451;
-        let t453: S = ::mpc_runtime::Scalar::cos(t448);
-        let t454: S = t450 * t453;
-        let t455: S = ::mpc_runtime::Scalar::sin(t448);
-        let t456: S = t450 * t455;
-        let t457: S = ::mpc_runtime::Scalar::abs(t450);
-        let t458: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t457;
-        let t459: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t458;
-        let t460: S = t450 * t459;
-        let t461: S = t13 - t460;
-        let t462: S = t461 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t463: S = ::mpc_runtime::Scalar::abs(t452);
-        let t464: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t463;
-        let t465: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t464;
-        let t466: S = t452 * t465;
-        let t467: S = t18 - t466;
-        let t468: S = t467 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t473: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t452;
-        let t474: S = t388 + t473;
-        let t475: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t462;
-        let t476: S = t394 + t475;
-        let t477: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t468;
-        let t478: S = t400 + t477;
-        let t479: S = ::mpc_runtime::Scalar::cos(t474);
-        let t480: S = t476 * t479;
-        let t481: S = ::mpc_runtime::Scalar::sin(t474);
-        let t482: S = t476 * t481;
-        let t483: S = ::mpc_runtime::Scalar::abs(t476);
-        let t484: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t483;
-        let t485: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t484;
-        let t486: S = t476 * t485;
-        let t487: S = t13 - t486;
-        let t488: S = t487 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t489: S = ::mpc_runtime::Scalar::abs(t478);
-        let t490: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t489;
-        let t491: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t490;
-        let t492: S = t478 * t491;
-        let t493: S = t18 - t492;
-        let t494: S = t493 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t495: S = t428 + t454;
-        let t496: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t495;
-        let t497: S = t402 + t496;
-        let t498: S = t480 + t497;
-        let t499: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t498;
-        let t500: S = t376 + t499;
-        let t501: S = t430 + t456;
-        let t502: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t501;
-        let t503: S = t404 + t502;
-        let t504: S = t482 + t503;
-        let t505: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t504;
-        let t506: S = t382 + t505;
-        let t507: S = t426 + t452;
-        let t508: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t507;
-        let t509: S = t400 + t508;
-        let t510: S = t478 + t509;
-        let t511: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t510;
-        let t512: S = t388 + t511;
-        let t513: S = t436 + t462;
-        let t514: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t513;
-        let t515: S = t410 + t514;
-        let t516: S = t488 + t515;
-        let t517: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t516;
-        let t518: S = t394 + t517;
-        let t519: S = t442 + t468;
-        let t520: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t519;
-        let t521: S = t416 + t520;
-        let t522: S = t494 + t521;
-        let t523: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t522;
-        let t524: S = t400 + t523;
-        let t525: S = ::mpc_runtime::Scalar::cos(t512);
-        let t526: S = t518 * t525;
-        let t527: S = ::mpc_runtime::Scalar::sin(t512);
-        let t528: S = t518 * t527;
-        let t529: S = ::mpc_runtime::Scalar::abs(t518);
-        let t530: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t529;
-        let t531: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t530;
-        let t532: S = t518 * t531;
-        let t533: S = t13 - t532;
-        let t534: S = t533 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t535: S = ::mpc_runtime::Scalar::abs(t524);
-        let t536: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t535;
-        let t537: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t536;
-        let t538: S = t524 * t537;
-        let t539: S = t18 - t538;
-        let t540: S = t539 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t545: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t524;
-        let t546: S = t512 + t545;
-        let t547: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t534;
-        let t548: S = t518 + t547;
-        let t549: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t540;
-        let t550: S = t524 + t549;
-        let t551: S = ::mpc_runtime::Scalar::cos(t546);
-        let t552: S = t548 * t551;
-        let t553: S = ::mpc_runtime::Scalar::sin(t546);
-        let t554: S = t548 * t553;
-        let t555: S = ::mpc_runtime::Scalar::abs(t548);
-        let t556: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t555;
-        let t557: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t556;
-        let t558: S = t548 * t557;
-        let t559: S = t13 - t558;
-        let t560: S = t559 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t561: S = ::mpc_runtime::Scalar::abs(t550);
-        let t562: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t561;
-        let t563: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t562;
-        let t564: S = t550 * t563;
-        let t565: S = t18 - t564;
-        let t566: S = t565 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t571: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t550;
-        let t572: S = t512 + t571;
-        let t573: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t560;
-        let t574: S = t518 + t573;
-        let t575: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t566;
-        let t576: S = t524 + t575;
-        let t577: S = ::mpc_runtime::Scalar::cos(t572);
-        let t578: S = t574 * t577;
-        let t579: S = ::mpc_runtime::Scalar::sin(t572);
-        let t580: S = t574 * t579;
-        let t581: S = ::mpc_runtime::Scalar::abs(t574);
-        let t582: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t581;
-        let t583: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t582;
-        let t584: S = t574 * t583;
-        let t585: S = t13 - t584;
-        let t586: S = t585 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t587: S = ::mpc_runtime::Scalar::abs(t576);
-        let t588: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t587;
-        let t589: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t588;
-        let t590: S = t576 * t589;
-        let t591: S = t18 - t590;
-        let t592: S = t591 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t597: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t576;
-        let t598: S = t512 + t597;
-        let t599: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t586;
-        let t600: S = t518 + t599;
-        let t601: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t592;
-        let t602: S = t524 + t601;
-        let t603: S = ::mpc_runtime::Scalar::cos(t598);
-        let t604: S = t600 * t603;
-        let t605: S = ::mpc_runtime::Scalar::sin(t598);
-        let t606: S = t600 * t605;
-        let t607: S = ::mpc_runtime::Scalar::abs(t600);
-        let t608: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t607;
-        let t609: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t608;
-        let t610: S = t600 * t609;
-        let t611: S = t13 - t610;
-        let t612: S = t611 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t613: S = ::mpc_runtime::Scalar::abs(t602);
-        let t614: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t613;
-        let t615: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t614;
-        let t616: S = t602 * t615;
-        let t617: S = t18 - t616;
-        let t618: S = t617 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t619: S = t552 + t578;
-        let t620: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t619;
-        let t621: S = t526 + t620;
-        let t622: S = t604 + t621;
-        let t623: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t622;
-        let t624: S = t500 + t623;
-        let t625: S = t554 + t580;
-        let t626: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t625;
-        let t627: S = t528 + t626;
-        let t628: S = t606 + t627;
-        let t629: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t628;
-        let t630: S = t506 + t629;
-        let t631: S = t550 + t576;
-        let t632: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t631;
-        let t633: S = t524 + t632;
-        let t634: S = t602 + t633;
-        let t635: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t634;
-        let t636: S = t512 + t635;
-        let t637: S = t560 + t586;
-        let t638: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t637;
-        let t639: S = t534 + t638;
-        let t640: S = t612 + t639;
-        let t641: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t640;
-        let t642: S = t518 + t641;
-        let t643: S = t566 + t592;
-        let t644: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t643;
-        let t645: S = t540 + t644;
-        let t646: S = t618 + t645;
-        let t647: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t646;
-        let t648: S = t524 + t647;
-        let t651: S = -t21;
-        let t652: S = t3 * t651;
-        let t654: S = -t54;
-        let t655: S = t49 * t654;
-        let t657: S = -t80;
-        let t658: S = t75 * t657;
-        let t660: S = -t107;
-        let t661: S = t102 * t660;
-        let t662: S = t655 + t658;
-        let t663: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t662;
-        let t664: S = t652 + t663;
-        let t665: S = t661 + t664;
-        let t666: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t665;
-        let t667: S = -t155;
-        let t668: S = t146 * t667;
-        let t672: S = -t181;
-        let t673: S = t176 * t672;
-        let t677: S = -t207;
-        let t678: S = t202 * t677;
-        let t682: S = -t233;
-        let t683: S = t228 * t682;
-        let t684: S = t673 + t678;
-        let t685: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t684;
-        let t686: S = t668 + t685;
-        let t687: S = t683 + t686;
-        let t688: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t687;
-        let t689: S = t666 + t688;
-        let t690: S = t127 + t251;
-        let t691: S = -t279;
-        let t692: S = t270 * t691;
-        let t696: S = -t305;
-        let t697: S = t300 * t696;
-        let t701: S = -t331;
-        let t702: S = t326 * t701;
-        let t706: S = -t357;
-        let t707: S = t352 * t706;
-        let t708: S = t697 + t702;
-        let t709: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t708;
-        let t710: S = t692 + t709;
-        let t711: S = t707 + t710;
-        let t712: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t711;
-        let t713: S = t689 + t712;
-        let t714: S = t375 + t690;
-        let t715: S = -t403;
-        let t716: S = t394 * t715;
-        let t720: S = -t429;
-        let t721: S = t424 * t720;
-        let t725: S = -t455;
-        let t726: S = t450 * t725;
-        let t730: S = -t481;
-        let t731: S = t476 * t730;
-        let t732: S = t721 + t726;
-        let t733: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t732;
-        let t734: S = t716 + t733;
-        let t735: S = t731 + t734;
-        let t736: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t735;
-        let t737: S = t713 + t736;
-        let t738: S = t499 + t714;
-        let t739: S = -t527;
-        let t740: S = t518 * t739;
-        let t744: S = -t553;
-        let t745: S = t548 * t744;
-        let t749: S = -t579;
-        let t750: S = t574 * t749;
-        let t754: S = -t605;
-        let t755: S = t600 * t754;
-        let t756: S = t745 + t750;
-        let t757: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t756;
-        let t758: S = t740 + t757;
-        let t759: S = t755 + t758;
-        let t760: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t759;
-        let t761: S = t737 + t760;
-        let t762: S = t623 + t738;
-        let t764: S = if ::mpc_runtime::Scalar::value(t3)
+        let t276: S = t144 + t275;
+        let t277: S = t190 + t218;
+        let t278: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t277;
+        let t279: S = t162 + t278;
+        let t280: S = t246 + t279;
+        let t281: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t280;
+        let t282: S = t150 + t281;
+        let t283: S = t202 + t230;
+        let t284: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t283;
+        let t285: S = t174 + t284;
+        let t286: S = t258 + t285;
+        let t287: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t286;
+        let t288: S = t156 + t287;
+        let t289: S = t208 + t236;
+        let t290: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t289;
+        let t291: S = t180 + t290;
+        let t292: S = t264 + t291;
+        let t293: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t292;
+        let t294: S = t162 + t293;
+        let t295: S = ::mpc_runtime::Scalar::cos(t282);
+        let t296: S = t288 * t295;
+        let t297: S = t11 + t296;
+        let t298: S = ::mpc_runtime::Scalar::sin(t282);
+        let t299: S = t288 * t298;
+        let t300: S = t12 + t299;
+        let t301: S = ::mpc_runtime::Scalar::abs(t288);
+        let t302: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t301;
+        let t303: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t302;
+        let t304: S = t288 * t303;
+        let t305: S = t15 - t304;
+        let t306: S = t305 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t307: S = ::mpc_runtime::Scalar::abs(t294);
+        let t308: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t307;
+        let t309: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t308;
+        let t310: S = t294 * t309;
+        let t311: S = t20 - t310;
+        let t312: S = t311 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t317: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t294;
+        let t318: S = t282 + t317;
+        let t319: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t306;
+        let t320: S = t288 + t319;
+        let t321: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t312;
+        let t322: S = t294 + t321;
+        let t323: S = ::mpc_runtime::Scalar::cos(t318);
+        let t324: S = t320 * t323;
+        let t325: S = t11 + t324;
+        let t326: S = ::mpc_runtime::Scalar::sin(t318);
+        let t327: S = t320 * t326;
+        let t328: S = t12 + t327;
+        let t329: S = ::mpc_runtime::Scalar::abs(t320);
+        let t330: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t329;
+        let t331: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t330;
+        let t332: S = t320 * t331;
+        let t333: S = t15 - t332;
+        let t334: S = t333 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t335: S = ::mpc_runtime::Scalar::abs(t322);
+        let t336: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t335;
+        let t337: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t336;
+        let t338: S = t322 * t337;
+        let t339: S = t20 - t338;
+        let t340: S = t339 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t345: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t322;
+        let t346: S = t282 + t345;
+        let t347: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t334;
+        let t348: S = t288 + t347;
+        let t349: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t340;
+        let t350: S = t294 + t349;
+        let t351: S = ::mpc_runtime::Scalar::cos(t346);
+        let t352: S = t348 * t351;
+        let t353: S = t11 + t352;
+        let t354: S = ::mpc_runtime::Scalar::sin(t346);
+        let t355: S = t348 * t354;
+        let t356: S = t12 + t355;
+        let t357: S = ::mpc_runtime::Scalar::abs(t348);
+        let t358: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t357;
+        let t359: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t358;
+        let t360: S = t348 * t359;
+        let t361: S = t15 - t360;
+        let t362: S = t361 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t363: S = ::mpc_runtime::Scalar::abs(t350);
+        let t364: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t363;
+        let t365: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t364;
+        let t366: S = t350 * t365;
+        let t367: S = t20 - t366;
+        let t368: S = t367 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t373: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t350;
+        let t374: S = t282 + t373;
+        let t375: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t362;
+        let t376: S = t288 + t375;
+        let t377: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t368;
+        let t378: S = t294 + t377;
+        let t379: S = ::mpc_runtime::Scalar::cos(t374);
+        let t380: S = t376 * t379;
+        let t381: S = t11 + t380;
+        let t382: S = ::mpc_runtime::Scalar::sin(t374);
+        let t383: S = t376 * t382;
+        let t384: S = t12 + t383;
+        let t385: S = ::mpc_runtime::Scalar::abs(t376);
+        let t386: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t385;
+        let t387: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t386;
+        let t388: S = t376 * t387;
+        let t389: S = t15 - t388;
+        let t390: S = t389 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t391: S = ::mpc_runtime::Scalar::abs(t378);
+        let t392: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t391;
+        let t393: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t392;
+        let t394: S = t378 * t393;
+        let t395: S = t20 - t394;
+        let t396: S = t395 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t397: S = t325 + t353;
+        let t398: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t397;
+        let t399: S = t297 + t398;
+        let t400: S = t381 + t399;
+        let t401: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t400;
+        let t402: S = t270 + t401;
+        let t403: S = t328 + t356;
+        let t404: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t403;
+        let t405: S = t300 + t404;
+        let t406: S = t384 + t405;
+        let t407: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t406;
+        let t408: S = t276 + t407;
+        let t409: S = t322 + t350;
+        let t410: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t409;
+        let t411: S = t294 + t410;
+        let t412: S = t378 + t411;
+        let t413: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t412;
+        let t414: S = t282 + t413;
+        let t415: S = t334 + t362;
+        let t416: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t415;
+        let t417: S = t306 + t416;
+        let t418: S = t390 + t417;
+        let t419: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t418;
+        let t420: S = t288 + t419;
+        let t421: S = t340 + t368;
+        let t422: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t421;
+        let t423: S = t312 + t422;
+        let t424: S = t396 + t423;
+        let t425: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t424;
+        let t426: S = t294 + t425;
+        let t427: S = ::mpc_runtime::Scalar::cos(t414);
+        let t428: S = t420 * t427;
+        let t429: S = t11 + t428;
+        let t430: S = ::mpc_runtime::Scalar::sin(t414);
+        let t431: S = t420 * t430;
+        let t432: S = t12 + t431;
+        let t433: S = ::mpc_runtime::Scalar::abs(t420);
+        let t434: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t433;
+        let t435: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t434;
+        let t436: S = t420 * t435;
+        let t437: S = t15 - t436;
+        let t438: S = t437 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t439: S = ::mpc_runtime::Scalar::abs(t426);
+        let t440: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t439;
+        let t441: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t440;
+        let t442: S = t426 * t441;
+        let t443: S = t20 - t442;
+        let t444: S = t443 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t449: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t426;
+        let t450: S = t414 + t449;
+        let t451: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t438;
+        let t452: S = t420 + t451;
+        let t453: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t444;
+        let t454: S = t426 + t453;
+        let t455: S = ::mpc_runtime::Scalar::cos(t450);
+        let t456: S = t452 * t455;
+        let t457: S = t11 + t456;
+        let t458: S = ::mpc_runtime::Scalar::sin(t450);
+        let t459: S = t452 * t458;
+        let t460: S = t12 + t459;
+        let t461: S = ::mpc_runtime::Scalar::abs(t452);
+        let t462: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t461;
+        let t463: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t462;
+        let t464: S = t452 * t463;
+        let t465: S = t15 - t464;
+        let t466: S = t465 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t467: S = ::mpc_runtime::Scalar::abs(t454);
+        let t468: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t467;
+        let t469: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t468;
+        let t470: S = t454 * t469;
+        let t471: S = t20 - t470;
+        let t472: S = t471 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t477: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t454;
+        let t478: S = t414 + t477;
+        let t479: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t466;
+        let t480: S = t420 + t479;
+        let t481: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t472;
+        let t482: S = t426 + t481;
+        let t483: S = ::mpc_runtime::Scalar::cos(t478);
+        let t484: S = t480 * t483;
+        let t485: S = t11 + t484;
+        let t486: S = ::mpc_runtime::Scalar::sin(t478);
+        let t487: S = t480 * t486;
+        let t488: S = t12 + t487;
+        let t489: S = ::mpc_runtime::Scalar::abs(t480);
+        let t490: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t489;
+        let t491: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t490;
+        let t492: S = t480 * t491;
+        let t493: S = t15 - t492;
+        let t494: S = t493 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t495: S = ::mpc_runtime::Scalar::abs(t482);
+        let t496: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t495;
+        let t497: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t496;
+        let t498: S = t482 * t497;
+        let t499: S = t20 - t498;
+        let t500: S = t499 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t505: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t482;
+        let t506: S = t414 + t505;
+        let t507: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t494;
+        let t508: S = t420 + t507;
+        let t509: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t500;
+        let t510: S = t426 + t509;
+        let t511: S = ::mpc_runtime::Scalar::cos(t506);
+        let t512: S = t508 * t511;
+        let t513: S = t11 + t512;
+        let t514: S = ::mpc_runtime::Scalar::sin(t506);
+        let t515: S = t508 * t514;
+        let t516: S = t12 + t515;
+        let t517: S = ::mpc_runtime::Scalar::abs(t508);
+        let t518: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t517;
+        let t519: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t518;
+        let t520: S = t508 * t519;
+        let t521: S = t15 - t520;
+        let t522: S = t521 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t523: S = ::mpc_runtime::Scalar::abs(t510);
+        let t524: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t523;
+        let t525: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t524;
+        let t526: S = t510 * t525;
+        let t527: S = t20 - t526;
+        let t528: S = t527 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t529: S = t457 + t485;
+        let t530: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t529;
+        let t531: S = t429 + t530;
+        let t532: S = t513 + t531;
+        let t533: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t532;
+        let t534: S = t402 + t533;
+        let t535: S = t460 + t488;
+        let t536: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t535;
+        let t537: S = t432 + t536;
+        let t538: S = t516 + t537;
+        let t539: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t538;
+        let t540: S = t408 + t539;
+        let t541: S = t454 + t482;
+        let t542: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t541;
+        let t543: S = t426 + t542;
+        let t544: S = t510 + t543;
+        let t545: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t544;
+        let t546: S = t414 + t545;
+        let t547: S = t466 + t494;
+        let t548: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t547;
+        let t549: S = t438 + t548;
+        let t550: S = t522 + t549;
+        let t551: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t550;
+        let t552: S = t420 + t551;
+        let t553: S = t472 + t500;
+        let t554: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t553;
+        let t555: S = t444 + t554;
+        let t556: S = t528 + t555;
+        let t557: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t556;
+        let t558: S = t426 + t557;
+        let t559: S = ::mpc_runtime::Scalar::cos(t546);
+        let t560: S = t552 * t559;
+        let t561: S = t11 + t560;
+        let t562: S = ::mpc_runtime::Scalar::sin(t546);
+        let t563: S = t552 * t562;
+        let t564: S = t12 + t563;
+        let t565: S = ::mpc_runtime::Scalar::abs(t552);
+        let t566: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t565;
+        let t567: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t566;
+        let t568: S = t552 * t567;
+        let t569: S = t15 - t568;
+        let t570: S = t569 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t571: S = ::mpc_runtime::Scalar::abs(t558);
+        let t572: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t571;
+        let t573: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t572;
+        let t574: S = t558 * t573;
+        let t575: S = t20 - t574;
+        let t576: S = t575 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t581: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t558;
+        let t582: S = t546 + t581;
+        let t583: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t570;
+        let t584: S = t552 + t583;
+        let t585: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t576;
+        let t586: S = t558 + t585;
+        let t587: S = ::mpc_runtime::Scalar::cos(t582);
+        let t588: S = t584 * t587;
+        let t589: S = t11 + t588;
+        let t590: S = ::mpc_runtime::Scalar::sin(t582);
+        let t591: S = t584 * t590;
+        let t592: S = t12 + t591;
+        let t593: S = ::mpc_runtime::Scalar::abs(t584);
+        let t594: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t593;
+        let t595: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t594;
+        let t596: S = t584 * t595;
+        let t597: S = t15 - t596;
+        let t598: S = t597 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t599: S = ::mpc_runtime::Scalar::abs(t586);
+        let t600: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t599;
+        let t601: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t600;
+        let t602: S = t586 * t601;
+        let t603: S = t20 - t602;
+        let t604: S = t603 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t609: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t586;
+        let t610: S = t546 + t609;
+        let t611: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t598;
+        let t612: S = t552 + t611;
+        let t613: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t604;
+        let t614: S = t558 + t613;
+        let t615: S = ::mpc_runtime::Scalar::cos(t610);
+        let t616: S = t612 * t615;
+        let t617: S = t11 + t616;
+        let t618: S = ::mpc_runtime::Scalar::sin(t610);
+        let t619: S = t612 * t618;
+        let t620: S = t12 + t619;
+        let t621: S = ::mpc_runtime::Scalar::abs(t612);
+        let t622: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t621;
+        let t623: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t622;
+        let t624: S = t612 * t623;
+        let t625: S = t15 - t624;
+        let t626: S = t625 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t627: S = ::mpc_runtime::Scalar::abs(t614);
+        let t628: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t627;
+        let t629: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t628;
+        let t630: S = t614 * t629;
+        let t631: S = t20 - t630;
+        let t632: S = t631 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t637: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t614;
+        let t638: S = t546 + t637;
+        let t639: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t626;
+        let t640: S = t552 + t639;
+        let t641: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t632;
+        let t642: S = t558 + t641;
+        let t643: S = ::mpc_runtime::Scalar::cos(t638);
+        let t644: S = t640 * t643;
+        let t645: S = t11 + t644;
+        let t646: S = ::mpc_runtime::Scalar::sin(t638);
+        let t647: S = t640 * t646;
+        let t648: S = t12 + t647;
+        let t649: S = ::mpc_runtime::Scalar::abs(t640);
+        let t650: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t649;
+        let t651: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t650;
+        let t652: S = t640 * t651;
+        let t653: S = t15 - t652;
+        let t654: S = t653 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t655: S = ::mpc_runtime::Scalar::abs(t642);
+        let t656: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t655;
+        let t657: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t656;
+        let t658: S = t642 * t657;
+        let t659: S = t20 - t658;
+        let t660: S = t659 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t661: S = t589 + t617;
+        let t662: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t661;
+        let t663: S = t561 + t662;
+        let t664: S = t645 + t663;
+        let t665: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t664;
+        let t666: S = t534 + t665;
+        let t667: S = t592 + t620;
+        let t668: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t667;
+        let t669: S = t564 + t668;
+        let t670: S = t648 + t669;
+        let t671: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t670;
+        let t672: S = t540 + t671;
+        let t673: S = t586 + t614;
+        let t674: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t673;
+        let t675: S = t558 + t674;
+        let t676: S = t642 + t675;
+        let t677: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t676;
+        let t678: S = t546 + t677;
+        let t679: S = t598 + t626;
+        let t680: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t679;
+        let t681: S = t570 + t680;
+        let t682: S = t654 + t681;
+        let t683: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t682;
+        let t684: S = t552 + t683;
+        let t685: S = t604 + t632;
+        let t686: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t685;
+        let t687: S = t576 + t686;
+        let t688: S = t660 + t687;
+        let t689: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t688;
+        let t690: S = t558 + t689;
+        let t693: S = -t24;
+        let t694: S = t3 * t693;
+        let t697: S = -t59;
+        let t698: S = t53 * t697;
+        let t701: S = -t87;
+        let t702: S = t81 * t701;
+        let t705: S = -t116;
+        let t706: S = t110 * t705;
+        let t707: S = t698 + t702;
+        let t708: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t707;
+        let t709: S = t694 + t708;
+        let t710: S = t706 + t709;
+        let t711: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t710;
+        let t712: S = t57 + t85;
+        let t713: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t712;
+        let t714: S = t22 + t713;
+        let t715: S = t114 + t714;
+        let t716: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t715;
+        let t717: S = -t166;
+        let t718: S = t156 * t717;
+        let t723: S = -t194;
+        let t724: S = t188 * t723;
+        let t729: S = -t222;
+        let t730: S = t216 * t729;
+        let t735: S = -t250;
+        let t736: S = t244 * t735;
+        let t737: S = t724 + t730;
+        let t738: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t737;
+        let t739: S = t718 + t738;
+        let t740: S = t736 + t739;
+        let t741: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t740;
+        let t742: S = t711 + t741;
+        let t743: S = t192 + t220;
+        let t744: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t743;
+        let t745: S = t164 + t744;
+        let t746: S = t248 + t745;
+        let t747: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t746;
+        let t748: S = t716 + t747;
+        let t749: S = -t298;
+        let t750: S = t288 * t749;
+        let t755: S = -t326;
+        let t756: S = t320 * t755;
+        let t761: S = -t354;
+        let t762: S = t348 * t761;
+        let t767: S = -t382;
+        let t768: S = t376 * t767;
+        let t769: S = t756 + t762;
+        let t770: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t769;
+        let t771: S = t750 + t770;
+        let t772: S = t768 + t771;
+        let t773: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t772;
+        let t774: S = t742 + t773;
+        let t775: S = t324 + t352;
+        let t776: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t775;
+        let t777: S = t296 + t776;
+        let t778: S = t380 + t777;
+        let t779: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t778;
+        let t780: S = t748 + t779;
+        let t781: S = -t430;
+        let t782: S = t420 * t781;
+        let t787: S = -t458;
+        let t788: S = t452 * t787;
+        let t793: S = -t486;
+        let t794: S = t480 * t793;
+        let t799: S = -t514;
+        let t800: S = t508 * t799;
+        let t801: S = t788 + t794;
+        let t802: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t801;
+        let t803: S = t782 + t802;
+        let t804: S = t800 + t803;
+        let t805: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t804;
+        let t806: S = t774 + t805;
+        let t807: S = t456 + t484;
+        let t808: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t807;
+        let t809: S = t428 + t808;
+        let t810: S = t512 + t809;
+        let t811: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t810;
+        let t812: S = t780 + t811;
+        let t813: S = -t562;
+        let t814: S = t552 * t813;
+        let t819: S = -t590;
+        let t820: S = t584 * t819;
+        let t825: S = -t618;
+        let t826: S = t612 * t825;
+        let t831: S = -t646;
+        let t832: S = t640 * t831;
+        let t833: S = t820 + t826;
+        let t834: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t833;
+        let t835: S = t814 + t834;
+        let t836: S = t832 + t835;
+        let t837: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t836;
+        let t838: S = t806 + t837;
+        let t839: S = t588 + t616;
+        let t840: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t839;
+        let t841: S = t560 + t840;
+        let t842: S = t644 + t841;
+        let t843: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t842;
+        let t844: S = t812 + t843;
+        let t846: S = if ::mpc_runtime::Scalar::value(t3)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
             <S as ::mpc_runtime::Scalar>::constant(1.0)
         } else {
             <S as ::mpc_runtime::Scalar>::constant(-1.0)
         };
-        let t765: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t764;
-        let t766: S = t3 * t765;
-        let t767: S = t27 + t766;
-        let t768: S = -t767;
-        let t769: S = t768 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t772: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t769;
-        let t773: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t772;
-        let t774: S = t52 * t773;
-        let t775: S = t54 * t773;
-        let t776: S = -t773;
-        let t777: S = if ::mpc_runtime::Scalar::value(t49)
+        let t847: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t846;
+        let t848: S = t3 * t847;
+        let t849: S = t31 + t848;
+        let t850: S = -t849;
+        let t851: S = t850 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t854: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t851;
+        let t855: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t854;
+        let t856: S = t56 * t855;
+        let t857: S = t59 * t855;
+        let t858: S = -t855;
+        let t859: S = if ::mpc_runtime::Scalar::value(t53)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t773
+            t855
         } else {
-            t776
+            t858
         };
-        let t778: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t777;
-        let t779: S = t58 * t773;
-        let t780: S = t49 * t778;
-        let t781: S = t779 + t780;
-        let t782: S = -t781;
-        let t783: S = t782 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t786: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t783;
-        let t787: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t786;
-        let t788: S = t78 * t787;
-        let t789: S = t80 * t787;
-        let t790: S = -t787;
-        let t791: S = if ::mpc_runtime::Scalar::value(t75)
+        let t860: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t859;
+        let t861: S = t64 * t855;
+        let t862: S = t53 * t860;
+        let t863: S = t861 + t862;
+        let t864: S = -t863;
+        let t865: S = t864 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t868: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t865;
+        let t869: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t868;
+        let t870: S = t84 * t869;
+        let t871: S = t87 * t869;
+        let t872: S = -t869;
+        let t873: S = if ::mpc_runtime::Scalar::value(t81)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t787
+            t869
         } else {
-            t790
+            t872
         };
-        let t792: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t791;
-        let t793: S = t84 * t787;
-        let t794: S = t75 * t792;
-        let t795: S = t793 + t794;
-        let t796: S = -t795;
-        let t797: S = t796 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t800: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t797;
-        let t801: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t800;
-        let t802: S = t105 * t801;
-        let t803: S = t107 * t801;
-        let t804: S = -t801;
-        let t805: S = if ::mpc_runtime::Scalar::value(t102)
+        let t874: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t873;
+        let t875: S = t92 * t869;
+        let t876: S = t81 * t874;
+        let t877: S = t875 + t876;
+        let t878: S = -t877;
+        let t879: S = t878 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t882: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t879;
+        let t883: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t882;
+        let t884: S = t113 * t883;
+        let t885: S = t116 * t883;
+        let t886: S = -t883;
+        let t887: S = if ::mpc_runtime::Scalar::value(t110)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t801
+            t883
         } else {
-            t804
+            t886
         };
-        let t806: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t805;
-        let t807: S = t111 * t801;
-        let t808: S = t102 * t806;
-        let t809: S = t807 + t808;
-        let t810: S = -t809;
-        let t811: S = t810 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t812: S = t774 + t788;
-        let t813: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t812;
-        let t814: S = t19 + t813;
-        let t815: S = t802 + t814;
-        let t816: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t815;
-        let t817: S = t775 + t789;
-        let t818: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t817;
-        let t819: S = t21 + t818;
-        let t820: S = t803 + t819;
-        let t821: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t820;
-        let t822: S = t783 + t797;
-        let t823: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t822;
-        let t824: S = t769 + t823;
-        let t825: S = t811 + t824;
-        let t826: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t825;
-        let t827: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t826;
-        let t828: S = t153 * t827;
-        let t829: S = t155 * t827;
-        let t830: S = -t827;
-        let t831: S = if ::mpc_runtime::Scalar::value(t146)
+        let t888: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t887;
+        let t889: S = t121 * t883;
+        let t890: S = t110 * t888;
+        let t891: S = t889 + t890;
+        let t892: S = -t891;
+        let t893: S = t892 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t894: S = t856 + t870;
+        let t895: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t894;
+        let t896: S = t21 + t895;
+        let t897: S = t884 + t896;
+        let t898: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t897;
+        let t899: S = t857 + t871;
+        let t900: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t899;
+        let t901: S = t24 + t900;
+        let t902: S = t885 + t901;
+        let t903: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t902;
+        let t904: S = t865 + t879;
+        let t905: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t904;
+        let t906: S = t851 + t905;
+        let t907: S = t893 + t906;
+        let t908: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t907;
+        let t909: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t908;
+        let t910: S = t163 * t909;
+        let t911: S = t166 * t909;
+        let t912: S = -t909;
+        let t913: S = if ::mpc_runtime::Scalar::value(t156)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t827
+            t909
         } else {
-            t830
+            t912
         };
-        let t832: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t831;
-        let t833: S = t159 * t827;
-        let t834: S = t146 * t832;
-        let t835: S = t833 + t834;
-        let t836: S = -t835;
-        let t837: S = t836 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t842: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t837;
-        let t843: S = t827 + t842;
-        let t844: S = t179 * t843;
-        let t845: S = t181 * t843;
-        let t846: S = -t843;
-        let t847: S = if ::mpc_runtime::Scalar::value(t176)
+        let t914: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t913;
+        let t915: S = t171 * t909;
+        let t916: S = t156 * t914;
+        let t917: S = t915 + t916;
+        let t918: S = -t917;
+        let t919: S = t918 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t924: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t919;
+        let t925: S = t909 + t924;
+        let t926: S = t191 * t925;
+        let t927: S = t194 * t925;
+        let t928: S = -t925;
+        let t929: S = if ::mpc_runtime::Scalar::value(t188)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t843
+            t925
         } else {
-            t846
+            t928
         };
-        let t848: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t847;
-        let t849: S = t185 * t843;
-        let t850: S = t176 * t848;
-        let t851: S = t849 + t850;
-        let t852: S = -t851;
-        let t853: S = t852 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t858: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t853;
-        let t859: S = t827 + t858;
-        let t860: S = t205 * t859;
-        let t861: S = t207 * t859;
-        let t862: S = -t859;
-        let t863: S = if ::mpc_runtime::Scalar::value(t202)
+        let t930: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t929;
+        let t931: S = t199 * t925;
+        let t932: S = t188 * t930;
+        let t933: S = t931 + t932;
+        let t934: S = -t933;
+        let t935: S = t934 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t940: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t935;
+        let t941: S = t909 + t940;
+        let t942: S = t219 * t941;
+        let t943: S = t222 * t941;
+        let t944: S = -t941;
+        let t945: S = if ::mpc_runtime::Scalar::value(t216)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t859
+            t941
         } else {
-            t862
+            t944
         };
-        let t864: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t863;
-        let t865: S = t211 * t859;
-        let t866: S = t202 * t864;
-        let t867: S = t865 + t866;
-        let t868: S = -t867;
-        let t869: S = t868 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t874: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t869;
-        let t875: S = t827 + t874;
-        let t876: S = t231 * t875;
-        let t877: S = t233 * t875;
-        let t878: S = -t875;
-        let t879: S = if ::mpc_runtime::Scalar::value(t228)
+        let t946: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t945;
+        let t947: S = t227 * t941;
+        let t948: S = t216 * t946;
+        let t949: S = t947 + t948;
+        let t950: S = -t949;
+        let t951: S = t950 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t956: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t951;
+        let t957: S = t909 + t956;
+        let t958: S = t247 * t957;
+        let t959: S = t250 * t957;
+        let t960: S = -t957;
+        let t961: S = if ::mpc_runtime::Scalar::value(t244)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t875
+            t957
         } else {
-            t878
+            t960
         };
-        let t880: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t879;
-        let t881: S = t237 * t875;
-        let t882: S = t228 * t880;
-        let t883: S = t881 + t882;
-        let t884: S = -t883;
-        let t885: S = t884 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t886: S = t844 + t860;
-        let t887: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t886;
-        let t888: S = t828 + t887;
-        let t889: S = t876 + t888;
-        let t890: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t889;
-        let t891: S = t816 + t890;
-        let t892: S = t845 + t861;
-        let t893: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t892;
-        let t894: S = t829 + t893;
-        let t895: S = t877 + t894;
-        let t896: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t895;
-        let t897: S = t821 + t896;
-        let t898: S = t853 + t869;
-        let t899: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t898;
-        let t900: S = t837 + t899;
-        let t901: S = t885 + t900;
-        let t902: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t901;
-        let t903: S = t827 + t902;
-        let t904: S = t277 * t903;
-        let t905: S = t279 * t903;
-        let t906: S = -t903;
-        let t907: S = if ::mpc_runtime::Scalar::value(t270)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t903
-        } else {
-            t906
-        };
-        let t908: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t907;
-        let t909: S = t283 * t903;
-        let t910: S = t270 * t908;
-        let t911: S = t909 + t910;
-        let t912: S = -t911;
-        let t913: S = t912 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t918: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t913;
-        let t919: S = t903 + t918;
-        let t920: S = t303 * t919;
-        let t921: S = t305 * t919;
-        let t922: S = -t919;
-        let t923: S = if ::mpc_runtime::Scalar::value(t300)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t919
-        } else {
-            t922
-        };
-        let t924: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t923;
-        let t925: S = t309 * t919;
-        let t926: S = t300 * t924;
-        let t927: S = t925 + t926;
-        let t928: S = -t927;
-        let t929: S = t928 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t934: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t929;
-        let t935: S = t903 + t934;
-        let t936: S = t329 * t935;
-        let t937: S = t331 * t935;
-        let t938: S = -t935;
-        let t939: S = if ::mpc_runtime::Scalar::value(t326)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t935
-        } else {
-            t938
-        };
-        let t940: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t939;
-        let t941: S = t335 * t935;
-        let t942: S = t326 * t940;
-        let t943: S = t941 + t942;
-        let t944: S = -t943;
-        let t945: S = t944 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t950: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t945;
-        let t951: S = t903 + t950;
-        let t952: S = t355 * t951;
-        let t953: S = t357 * t951;
-        let t954: S = -t951;
-        let t955: S = if ::mpc_runtime::Scalar::value(t352)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t951
-        } else {
-            t954
-        };
-        let t956: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t955;
-        let t957: S = t361 * t951;
-        let t958: S = t352 * t956;
-        let t959: S = t957 + t958;
-        let t960: S = -t959;
-        let t961: S = t960 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t962: S = t920 + t936;
-        let t963: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t962;
-        let t964: S = t904 + t963;
-        let t965: S = t952 + t964;
-        let t966: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t965;
-        let t967: S = t891 + t966;
-        let t968: S = t921 + t937;
+        let t962: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t961;
+        let t963: S = t255 * t957;
+        let t964: S = t244 * t962;
+        let t965: S = t963 + t964;
+        let t966: S = -t965;
+        let t967: S = t966 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t968: S = t926 + t942;
         let t969: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t968;
-        let t970: S = t905 + t969;
-        let t971: S = t953 + t970;
+        let t970: S = t910 + t969;
+        let t971: S = t958 + t970;
         let t972: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
             * t971;
-        let t973: S = t897 + t972;
-        let t974: S = t929 + t945;
+        let t973: S = t898 + t972;
+        let t974: S = t927 + t943;
         let t975: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t974;
-        let t976: S = t913 + t975;
-        let t977: S = t961 + t976;
+        let t976: S = t911 + t975;
+        let t977: S = t959 + t976;
         let t978: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
             * t977;
         let t979: S = t903 + t978;
-        let t980: S = t401 * t979;
-        let t981: S = t403 * t979;
-        let t982: S = -t979;
-        let t983: S = if ::mpc_runtime::Scalar::value(t394)
+        let t980: S = t935 + t951;
+        let t981: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t980;
+        let t982: S = t919 + t981;
+        let t983: S = t967 + t982;
+        let t984: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t983;
+        let t985: S = t909 + t984;
+        let t986: S = t295 * t985;
+        let t987: S = t298 * t985;
+        let t988: S = -t985;
+        let t989: S = if ::mpc_runtime::Scalar::value(t288)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t979
+            t985
         } else {
-            t982
+            t988
         };
-        let t984: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t983;
-        let t985: S = t407 * t979;
-        let t986: S = t394 * t984;
-        let t987: S = t985 + t986;
-        let t988: S = -t987;
-        let t989: S = t988 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t994: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t989;
-        let t995: S = t979 + t994;
-        let t996: S = t427 * t995;
-        let t997: S = t429 * t995;
-        let t998: S = -t995;
-        let t999: S = if ::mpc_runtime::Scalar::value(t424)
+        let t990: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t989;
+        let t991: S = t303 * t985;
+        let t992: S = t288 * t990;
+        let t993: S = t991 + t992;
+        let t994: S = -t993;
+        let t995: S = t994 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1000: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t995;
+        let t1001: S = t985 + t1000;
+        let t1002: S = t323 * t1001;
+        let t1003: S = t326 * t1001;
+        let t1004: S = -t1001;
+        let t1005: S = if ::mpc_runtime::Scalar::value(t320)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t995
+            t1001
         } else {
-            t998
+            t1004
         };
-        let t1000: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t999;
-        let t1001: S = t433 * t995;
-        let t1002: S = t424 * t1000;
-        let t1003: S = t1001 + t1002;
-        let t1004: S = -t1003;
-        let t1005: S = t1004 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1010: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1005;
-        let t1011: S = t979 + t1010;
-        let t1012: S = t453 * t1011;
-        let t1013: S = t455 * t1011;
-        let t1014: S = -t1011;
-        let t1015: S = if ::mpc_runtime::Scalar::value(t450)
+        let t1006: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1005;
+        let t1007: S = t331 * t1001;
+        let t1008: S = t320 * t1006;
+        let t1009: S = t1007 + t1008;
+        let t1010: S = -t1009;
+        let t1011: S = t1010 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1016: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1011;
+        let t1017: S = t985 + t1016;
+        let t1018: S = t351 * t1017;
+        let t1019: S = t354 * t1017;
+        let t1020: S = -t1017;
+        let t1021: S = if ::mpc_runtime::Scalar::value(t348)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1011
+            t1017
         } else {
-            t1014
+            t1020
         };
-        let t1016: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1015;
-        let t1017: S = t459 * t1011;
-        let t1018: S = t450 * t1016;
-        let t1019: S = t1017 + t1018;
-        let t1020: S = -t1019;
-        let t1021: S = t1020 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1026: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1021;
-        let t1027: S = t979 + t1026;
-        let t1028: S = t479 * t1027;
-        let t1029: S = t481 * t1027;
-        let t1030: S = -t1027;
-        let t1031: S = if ::mpc_runtime::Scalar::value(t476)
+        let t1022: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1021;
+        let t1023: S = t359 * t1017;
+        let t1024: S = t348 * t1022;
+        let t1025: S = t1023 + t1024;
+        let t1026: S = -t1025;
+        let t1027: S = t1026 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1032: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1027;
+        let t1033: S = t985 + t1032;
+        let t1034: S = t379 * t1033;
+        let t1035: S = t382 * t1033;
+        let t1036: S = -t1033;
+        let t1037: S = if ::mpc_runtime::Scalar::value(t376)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1027
+            t1033
         } else {
-            t1030
+            t1036
         };
-        let t1032: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1031;
-        let t1033: S = t485 * t1027;
-        let t1034: S = t476 * t1032;
-        let t1035: S = t1033 + t1034;
-        let t1036: S = -t1035;
-        let t1037: S = t1036 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1038: S = t996 + t1012;
-        let t1039: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1038;
-        let t1040: S = t980 + t1039;
-        let t1041: S = t1028 + t1040;
-        let t1042: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1041;
-        let t1043: S = t967 + t1042;
-        let t1044: S = t997 + t1013;
+        let t1038: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1037;
+        let t1039: S = t387 * t1033;
+        let t1040: S = t376 * t1038;
+        let t1041: S = t1039 + t1040;
+        let t1042: S = -t1041;
+        let t1043: S = t1042 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1044: S = t1002 + t1018;
         let t1045: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1044;
-        let t1046: S = t981 + t1045;
-        let t1047: S = t1029 + t1046;
+        let t1046: S = t986 + t1045;
+        let t1047: S = t1034 + t1046;
         let t1048: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
             * t1047;
         let t1049: S = t973 + t1048;
-        let t1050: S = t1005 + t1021;
+        let t1050: S = t1003 + t1019;
         let t1051: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1050;
-        let t1052: S = t989 + t1051;
-        let t1053: S = t1037 + t1052;
+        let t1052: S = t987 + t1051;
+        let t1053: S = t1035 + t1052;
         let t1054: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
             * t1053;
         let t1055: S = t979 + t1054;
-        let t1056: S = t525 * t1055;
-        let t1057: S = t527 * t1055;
-        let t1058: S = -t1055;
-        let t1059: S = if ::mpc_runtime::Scalar::value(t518)
+        let t1056: S = t1011 + t1027;
+        let t1057: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1056;
+        let t1058: S = t995 + t1057;
+        let t1059: S = t1043 + t1058;
+        let t1060: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1059;
+        let t1061: S = t985 + t1060;
+        let t1062: S = t427 * t1061;
+        let t1063: S = t430 * t1061;
+        let t1064: S = -t1061;
+        let t1065: S = if ::mpc_runtime::Scalar::value(t420)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1055
+            t1061
         } else {
-            t1058
+            t1064
         };
-        let t1060: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1059;
-        let t1061: S = t531 * t1055;
-        let t1062: S = t518 * t1060;
-        let t1063: S = t1061 + t1062;
-        let t1064: S = -t1063;
-        let t1065: S = t1064 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1070: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1065;
-        let t1071: S = t1055 + t1070;
-        let t1072: S = t551 * t1071;
-        let t1073: S = t553 * t1071;
-        let t1074: S = -t1071;
-        let t1075: S = if ::mpc_runtime::Scalar::value(t548)
+        let t1066: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1065;
+        let t1067: S = t435 * t1061;
+        let t1068: S = t420 * t1066;
+        let t1069: S = t1067 + t1068;
+        let t1070: S = -t1069;
+        let t1071: S = t1070 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1076: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1071;
+        let t1077: S = t1061 + t1076;
+        let t1078: S = t455 * t1077;
+        let t1079: S = t458 * t1077;
+        let t1080: S = -t1077;
+        let t1081: S = if ::mpc_runtime::Scalar::value(t452)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1071
+            t1077
         } else {
-            t1074
+            t1080
         };
-        let t1076: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1075;
-        let t1077: S = t557 * t1071;
-        let t1078: S = t548 * t1076;
-        let t1079: S = t1077 + t1078;
-        let t1080: S = -t1079;
-        let t1081: S = t1080 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1086: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1081;
-        let t1087: S = t1055 + t1086;
-        let t1088: S = t577 * t1087;
-        let t1089: S = t579 * t1087;
-        let t1090: S = -t1087;
-        let t1091: S = if ::mpc_runtime::Scalar::value(t574)
+        let t1082: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1081;
+        let t1083: S = t463 * t1077;
+        let t1084: S = t452 * t1082;
+        let t1085: S = t1083 + t1084;
+        let t1086: S = -t1085;
+        let t1087: S = t1086 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1092: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1087;
+        let t1093: S = t1061 + t1092;
+        let t1094: S = t483 * t1093;
+        let t1095: S = t486 * t1093;
+        let t1096: S = -t1093;
+        let t1097: S = if ::mpc_runtime::Scalar::value(t480)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1087
+            t1093
         } else {
-            t1090
+            t1096
         };
-        let t1092: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1091;
-        let t1093: S = t583 * t1087;
-        let t1094: S = t574 * t1092;
-        let t1095: S = t1093 + t1094;
-        let t1096: S = -t1095;
-        let t1097: S = t1096 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1102: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1097;
-        let t1103: S = t1055 + t1102;
-        let t1104: S = t603 * t1103;
-        let t1105: S = t605 * t1103;
-        let t1106: S = -t1103;
-        let t1107: S = if ::mpc_runtime::Scalar::value(t600)
+        let t1098: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1097;
+        let t1099: S = t491 * t1093;
+        let t1100: S = t480 * t1098;
+        let t1101: S = t1099 + t1100;
+        let t1102: S = -t1101;
+        let t1103: S = t1102 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1108: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1103;
+        let t1109: S = t1061 + t1108;
+        let t1110: S = t511 * t1109;
+        let t1111: S = t514 * t1109;
+        let t1112: S = -t1109;
+        let t1113: S = if ::mpc_runtime::Scalar::value(t508)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1103
+            t1109
         } else {
-            t1106
+            t1112
         };
-        let t1108: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1107;
-        let t1109: S = t609 * t1103;
-        let t1110: S = t600 * t1108;
-        let t1111: S = t1109 + t1110;
-        let t1112: S = -t1111;
-        let t1113: S = t1112 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1114: S = t1072 + t1088;
-        let t1115: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1114;
-        let t1116: S = t1056 + t1115;
-        let t1117: S = t1104 + t1116;
-        let t1118: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1117;
-        let t1119: S = t1043 + t1118;
-        let t1120: S = t1073 + t1089;
+        let t1114: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1113;
+        let t1115: S = t519 * t1109;
+        let t1116: S = t508 * t1114;
+        let t1117: S = t1115 + t1116;
+        let t1118: S = -t1117;
+        let t1119: S = t1118 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1120: S = t1078 + t1094;
         let t1121: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1120;
-        let t1122: S = t1057 + t1121;
-        let t1123: S = t1105 + t1122;
+        let t1122: S = t1062 + t1121;
+        let t1123: S = t1110 + t1122;
         let t1124: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
             * t1123;
         let t1125: S = t1049 + t1124;
-        let t1126: S = t1081 + t1097;
+        let t1126: S = t1079 + t1095;
         let t1127: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1126;
-        let t1128: S = t1065 + t1127;
-        let t1129: S = t1113 + t1128;
+        let t1128: S = t1063 + t1127;
+        let t1129: S = t1111 + t1128;
         let t1130: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
             * t1129;
         let t1131: S = t1055 + t1130;
-        let t1132: S = if ::mpc_runtime::Scalar::value(t4)
+        let t1132: S = t1087 + t1103;
+        let t1133: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1132;
+        let t1134: S = t1071 + t1133;
+        let t1135: S = t1119 + t1134;
+        let t1136: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1135;
+        let t1137: S = t1061 + t1136;
+        let t1138: S = t559 * t1137;
+        let t1139: S = t562 * t1137;
+        let t1140: S = -t1137;
+        let t1141: S = if ::mpc_runtime::Scalar::value(t552)
+            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
+        {
+            t1137
+        } else {
+            t1140
+        };
+        let t1142: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1141;
+        let t1143: S = t567 * t1137;
+        let t1144: S = t552 * t1142;
+        let t1145: S = t1143 + t1144;
+        let t1146: S = -t1145;
+        let t1147: S = t1146 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1152: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1147;
+        let t1153: S = t1137 + t1152;
+        let t1154: S = t587 * t1153;
+        let t1155: S = t590 * t1153;
+        let t1156: S = -t1153;
+        let t1157: S = if ::mpc_runtime::Scalar::value(t584)
+            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
+        {
+            t1153
+        } else {
+            t1156
+        };
+        let t1158: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1157;
+        let t1159: S = t595 * t1153;
+        let t1160: S = t584 * t1158;
+        let t1161: S = t1159 + t1160;
+        let t1162: S = -t1161;
+        let t1163: S = t1162 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1168: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1163;
+        let t1169: S = t1137 + t1168;
+        let t1170: S = t615 * t1169;
+        let t1171: S = t618 * t1169;
+        let t1172: S = -t1169;
+        let t1173: S = if ::mpc_runtime::Scalar::value(t612)
+            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
+        {
+            t1169
+        } else {
+            t1172
+        };
+        let t1174: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1173;
+        let t1175: S = t623 * t1169;
+        let t1176: S = t612 * t1174;
+        let t1177: S = t1175 + t1176;
+        let t1178: S = -t1177;
+        let t1179: S = t1178 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1184: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1179;
+        let t1185: S = t1137 + t1184;
+        let t1186: S = t643 * t1185;
+        let t1187: S = t646 * t1185;
+        let t1188: S = -t1185;
+        let t1189: S = if ::mpc_runtime::Scalar::value(t640)
+            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
+        {
+            t1185
+        } else {
+            t1188
+        };
+        let t1190: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1189;
+        let t1191: S = t651 * t1185;
+        let t1192: S = t640 * t1190;
+        let t1193: S = t1191 + t1192;
+        let t1194: S = -t1193;
+        let t1195: S = t1194 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1196: S = t1154 + t1170;
+        let t1197: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1196;
+        let t1198: S = t1138 + t1197;
+        let t1199: S = t1186 + t1198;
+        let t1200: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1199;
+        let t1201: S = t1125 + t1200;
+        let t1202: S = t1155 + t1171;
+        let t1203: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1202;
+        let t1204: S = t1139 + t1203;
+        let t1205: S = t1187 + t1204;
+        let t1206: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1205;
+        let t1207: S = t1131 + t1206;
+        let t1208: S = t1163 + t1179;
+        let t1209: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1208;
+        let t1210: S = t1147 + t1209;
+        let t1211: S = t1195 + t1210;
+        let t1212: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1211;
+        let t1213: S = t1137 + t1212;
+        let t1214: S = if ::mpc_runtime::Scalar::value(t4)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
             <S as ::mpc_runtime::Scalar>::constant(1.0)
         } else {
             <S as ::mpc_runtime::Scalar>::constant(-1.0)
         };
-        let t1133: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1132;
-        let t1134: S = t4 * t1133;
-        let t1135: S = t36 + t1134;
-        let t1136: S = -t1135;
-        let t1137: S = t1136 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1138: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1137;
-        let t1139: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t1138;
-        let t1140: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t654;
-        let t1141: S = t49 * t1140;
-        let t1142: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t52;
-        let t1143: S = t49 * t1142;
-        let t1144: S = -t1139;
-        let t1145: S = if ::mpc_runtime::Scalar::value(t51)
+        let t1215: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1214;
+        let t1216: S = t4 * t1215;
+        let t1217: S = t40 + t1216;
+        let t1218: S = -t1217;
+        let t1219: S = t1218 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1220: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1219;
+        let t1221: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t1220;
+        let t1222: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t697;
+        let t1223: S = t53 * t1222;
+        let t1224: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t56;
+        let t1225: S = t53 * t1224;
+        let t1226: S = -t1221;
+        let t1227: S = if ::mpc_runtime::Scalar::value(t55)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1139
+            t1221
         } else {
-            t1144
+            t1226
         };
-        let t1146: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1145;
-        let t1147: S = t64 * t1139;
-        let t1148: S = t51 * t1146;
-        let t1149: S = t1147 + t1148;
-        let t1150: S = -t1149;
-        let t1151: S = t1150 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1154: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1139;
-        let t1155: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1151;
-        let t1156: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t1155;
-        let t1157: S = t657 * t1154;
-        let t1158: S = t75 * t1157;
-        let t1159: S = t78 * t1154;
-        let t1160: S = t75 * t1159;
-        let t1161: S = -t1156;
-        let t1162: S = if ::mpc_runtime::Scalar::value(t77)
+        let t1228: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1227;
+        let t1229: S = t70 * t1221;
+        let t1230: S = t55 * t1228;
+        let t1231: S = t1229 + t1230;
+        let t1232: S = -t1231;
+        let t1233: S = t1232 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1236: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1221;
+        let t1237: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1233;
+        let t1238: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t1237;
+        let t1239: S = t701 * t1236;
+        let t1240: S = t81 * t1239;
+        let t1241: S = t84 * t1236;
+        let t1242: S = t81 * t1241;
+        let t1243: S = -t1238;
+        let t1244: S = if ::mpc_runtime::Scalar::value(t83)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1156
+            t1238
         } else {
-            t1161
+            t1243
         };
-        let t1163: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1162;
-        let t1164: S = t90 * t1156;
-        let t1165: S = t77 * t1163;
-        let t1166: S = t1164 + t1165;
-        let t1167: S = -t1166;
-        let t1168: S = t1167 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1171: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1156;
-        let t1172: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1168;
-        let t1173: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t1172;
-        let t1174: S = t660 * t1171;
-        let t1175: S = t102 * t1174;
-        let t1176: S = t105 * t1171;
-        let t1177: S = t102 * t1176;
-        let t1178: S = -t1173;
-        let t1179: S = if ::mpc_runtime::Scalar::value(t104)
+        let t1245: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1244;
+        let t1246: S = t98 * t1238;
+        let t1247: S = t83 * t1245;
+        let t1248: S = t1246 + t1247;
+        let t1249: S = -t1248;
+        let t1250: S = t1249 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1253: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1238;
+        let t1254: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1250;
+        let t1255: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t1254;
+        let t1256: S = t705 * t1253;
+        let t1257: S = t110 * t1256;
+        let t1258: S = t113 * t1253;
+        let t1259: S = t110 * t1258;
+        let t1260: S = -t1255;
+        let t1261: S = if ::mpc_runtime::Scalar::value(t112)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1173
+            t1255
         } else {
-            t1178
+            t1260
         };
-        let t1180: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1179;
-        let t1181: S = t117 * t1173;
-        let t1182: S = t104 * t1180;
-        let t1183: S = t1181 + t1182;
-        let t1184: S = -t1183;
-        let t1185: S = t1184 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1186: S = t1141 + t1158;
-        let t1187: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1186;
-        let t1188: S = t1175 + t1187;
-        let t1189: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1188;
-        let t1190: S = t1143 + t1160;
-        let t1191: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1190;
-        let t1192: S = t1177 + t1191;
-        let t1193: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1192;
-        let t1194: S = t1139 + t1156;
-        let t1195: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1194;
-        let t1196: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t1195;
-        let t1197: S = t1173 + t1196;
-        let t1198: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1197;
-        let t1199: S = t1151 + t1168;
-        let t1200: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1199;
-        let t1201: S = t1137 + t1200;
-        let t1202: S = t1185 + t1201;
-        let t1203: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1202;
-        let t1204: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t1203;
-        let t1205: S = t667 * t1198;
-        let t1206: S = t146 * t1205;
-        let t1207: S = t153 * t1198;
-        let t1208: S = t146 * t1207;
-        let t1209: S = -t1204;
-        let t1210: S = if ::mpc_runtime::Scalar::value(t152)
+        let t1262: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1261;
+        let t1263: S = t127 * t1255;
+        let t1264: S = t112 * t1262;
+        let t1265: S = t1263 + t1264;
+        let t1266: S = -t1265;
+        let t1267: S = t1266 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1268: S = t1223 + t1240;
+        let t1269: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1268;
+        let t1270: S = t1257 + t1269;
+        let t1271: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1270;
+        let t1272: S = t1225 + t1242;
+        let t1273: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1272;
+        let t1274: S = t1259 + t1273;
+        let t1275: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1274;
+        let t1276: S = t1221 + t1238;
+        let t1277: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1276;
+        let t1278: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t1277;
+        let t1279: S = t1255 + t1278;
+        let t1280: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1279;
+        let t1281: S = t1233 + t1250;
+        let t1282: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1281;
+        let t1283: S = t1219 + t1282;
+        let t1284: S = t1267 + t1283;
+        let t1285: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1284;
+        let t1286: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t1285;
+        let t1287: S = t717 * t1280;
+        let t1288: S = t156 * t1287;
+        let t1289: S = t163 * t1280;
+        let t1290: S = t156 * t1289;
+        let t1291: S = -t1286;
+        let t1292: S = if ::mpc_runtime::Scalar::value(t162)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1204
+            t1286
         } else {
-            t1209
+            t1291
         };
-        let t1211: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1210;
-        let t1212: S = t165 * t1204;
-        let t1213: S = t152 * t1211;
-        let t1214: S = t1212 + t1213;
-        let t1215: S = -t1214;
-        let t1216: S = t1215 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1221: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1204;
-        let t1222: S = t1198 + t1221;
-        let t1223: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1216;
-        let t1224: S = t1204 + t1223;
-        let t1225: S = t672 * t1222;
-        let t1226: S = t176 * t1225;
-        let t1227: S = t179 * t1222;
-        let t1228: S = t176 * t1227;
-        let t1229: S = -t1224;
-        let t1230: S = if ::mpc_runtime::Scalar::value(t178)
+        let t1293: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1292;
+        let t1294: S = t177 * t1286;
+        let t1295: S = t162 * t1293;
+        let t1296: S = t1294 + t1295;
+        let t1297: S = -t1296;
+        let t1298: S = t1297 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1303: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1286;
+        let t1304: S = t1280 + t1303;
+        let t1305: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1298;
+        let t1306: S = t1286 + t1305;
+        let t1307: S = t723 * t1304;
+        let t1308: S = t188 * t1307;
+        let t1309: S = t191 * t1304;
+        let t1310: S = t188 * t1309;
+        let t1311: S = -t1306;
+        let t1312: S = if ::mpc_runtime::Scalar::value(t190)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1224
+            t1306
         } else {
-            t1229
+            t1311
         };
-        let t1231: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1230;
-        let t1232: S = t191 * t1224;
-        let t1233: S = t178 * t1231;
-        let t1234: S = t1232 + t1233;
-        let t1235: S = -t1234;
-        let t1236: S = t1235 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1241: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1224;
-        let t1242: S = t1198 + t1241;
-        let t1243: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1236;
-        let t1244: S = t1204 + t1243;
-        let t1245: S = t677 * t1242;
-        let t1246: S = t202 * t1245;
-        let t1247: S = t205 * t1242;
-        let t1248: S = t202 * t1247;
-        let t1249: S = -t1244;
-        let t1250: S = if ::mpc_runtime::Scalar::value(t204)
+        let t1313: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1312;
+        let t1314: S = t205 * t1306;
+        let t1315: S = t190 * t1313;
+        let t1316: S = t1314 + t1315;
+        let t1317: S = -t1316;
+        let t1318: S = t1317 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1323: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1306;
+        let t1324: S = t1280 + t1323;
+        let t1325: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1318;
+        let t1326: S = t1286 + t1325;
+        let t1327: S = t729 * t1324;
+        let t1328: S = t216 * t1327;
+        let t1329: S = t219 * t1324;
+        let t1330: S = t216 * t1329;
+        let t1331: S = -t1326;
+        let t1332: S = if ::mpc_runtime::Scalar::value(t218)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1244
+            t1326
         } else {
-            t1249
+            t1331
         };
-        let t1251: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1250;
-        let t1252: S = t217 * t1244;
-        let t1253: S = t204 * t1251;
-        let t1254: S = t1252 + t1253;
-        let t1255: S = -t1254;
-        let t1256: S = t1255 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1261: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1244;
-        let t1262: S = t1198 + t1261;
-        let t1263: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1256;
-        let t1264: S = t1204 + t1263;
-        let t1265: S = t682 * t1262;
-        let t1266: S = t228 * t1265;
-        let t1267: S = t231 * t1262;
-        let t1268: S = t228 * t1267;
-        let t1269: S = -t1264;
-        let t1270: S = if ::mpc_runtime::Scalar::value(t230)
+        let t1333: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1332;
+        let t1334: S = t233 * t1326;
+        let t1335: S = t218 * t1333;
+        let t1336: S = t1334 + t1335;
+        let t1337: S = -t1336;
+        let t1338: S = t1337 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1343: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1326;
+        let t1344: S = t1280 + t1343;
+        let t1345: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1338;
+        let t1346: S = t1286 + t1345;
+        let t1347: S = t735 * t1344;
+        let t1348: S = t244 * t1347;
+        let t1349: S = t247 * t1344;
+        let t1350: S = t244 * t1349;
+        let t1351: S = -t1346;
+        let t1352: S = if ::mpc_runtime::Scalar::value(t246)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1264
+            t1346
         } else {
-            t1269
+            t1351
         };
-        let t1271: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1270;
-        let t1272: S = t243 * t1264;
-        let t1273: S = t230 * t1271;
-        let t1274: S = t1272 + t1273;
-        let t1275: S = -t1274;
-        let t1276: S = t1275 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1277: S = t1226 + t1246;
-        let t1278: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1277;
-        let t1279: S = t1206 + t1278;
-        let t1280: S = t1266 + t1279;
-        let t1281: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1280;
-        let t1282: S = t1189 + t1281;
-        let t1283: S = t1228 + t1248;
-        let t1284: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1283;
-        let t1285: S = t1208 + t1284;
-        let t1286: S = t1268 + t1285;
-        let t1287: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1286;
-        let t1288: S = t1193 + t1287;
-        let t1289: S = t1224 + t1244;
-        let t1290: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1289;
-        let t1291: S = t1204 + t1290;
-        let t1292: S = t1264 + t1291;
-        let t1293: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1292;
-        let t1294: S = t1198 + t1293;
-        let t1295: S = t1236 + t1256;
-        let t1296: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1295;
-        let t1297: S = t1216 + t1296;
-        let t1298: S = t1276 + t1297;
-        let t1299: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1298;
-        let t1300: S = t1204 + t1299;
-        let t1301: S = t691 * t1294;
-        let t1302: S = t270 * t1301;
-        let t1303: S = t277 * t1294;
-        let t1304: S = t270 * t1303;
-        let t1305: S = -t1300;
-        let t1306: S = if ::mpc_runtime::Scalar::value(t276)
+        let t1353: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1352;
+        let t1354: S = t261 * t1346;
+        let t1355: S = t246 * t1353;
+        let t1356: S = t1354 + t1355;
+        let t1357: S = -t1356;
+        let t1358: S = t1357 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1359: S = t1308 + t1328;
+        let t1360: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1359;
+        let t1361: S = t1288 + t1360;
+        let t1362: S = t1348 + t1361;
+        let t1363: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1362;
+        let t1364: S = t1271 + t1363;
+        let t1365: S = t1310 + t1330;
+        let t1366: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1365;
+        let t1367: S = t1290 + t1366;
+        let t1368: S = t1350 + t1367;
+        let t1369: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1368;
+        let t1370: S = t1275 + t1369;
+        let t1371: S = t1306 + t1326;
+        let t1372: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1371;
+        let t1373: S = t1286 + t1372;
+        let t1374: S = t1346 + t1373;
+        let t1375: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1374;
+        let t1376: S = t1280 + t1375;
+        let t1377: S = t1318 + t1338;
+        let t1378: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1377;
+        let t1379: S = t1298 + t1378;
+        let t1380: S = t1358 + t1379;
+        let t1381: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1380;
+        let t1382: S = t1286 + t1381;
+        let t1383: S = t749 * t1376;
+        let t1384: S = t288 * t1383;
+        let t1385: S = t295 * t1376;
+        let t1386: S = t288 * t1385;
+        let t1387: S = -t1382;
+        let t1388: S = if ::mpc_runtime::Scalar::value(t294)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1300
+            t1382
         } else {
-            t1305
+            t1387
         };
-        let t1307: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1306;
-        let t1308: S = t289 * t1300;
-        let t1309: S = t276 * t1307;
-        let t1310: S = t1308 + t1309;
-        let t1311: S = -t1310;
-        let t1312: S = t1311 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1317: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1300;
-        let t1318: S = t1294 + t1317;
-        let t1319: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1312;
-        let t1320: S = t1300 + t1319;
-        let t1321: S = t696 * t1318;
-        let t1322: S = t300 * t1321;
-        let t1323: S = t303 * t1318;
-        let t1324: S = t300 * t1323;
-        let t1325: S = -t1320;
-        let t1326: S = if ::mpc_runtime::Scalar::value(t302)
+        let t1389: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1388;
+        let t1390: S = t309 * t1382;
+        let t1391: S = t294 * t1389;
+        let t1392: S = t1390 + t1391;
+        let t1393: S = -t1392;
+        let t1394: S = t1393 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1399: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1382;
+        let t1400: S = t1376 + t1399;
+        let t1401: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1394;
+        let t1402: S = t1382 + t1401;
+        let t1403: S = t755 * t1400;
+        let t1404: S = t320 * t1403;
+        let t1405: S = t323 * t1400;
+        let t1406: S = t320 * t1405;
+        let t1407: S = -t1402;
+        let t1408: S = if ::mpc_runtime::Scalar::value(t322)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1320
+            t1402
         } else {
-            t1325
+            t1407
         };
-        let t1327: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1326;
-        let t1328: S = t315 * t1320;
-        let t1329: S = t302 * t1327;
-        let t1330: S = t1328 + t1329;
-        let t1331: S = -t1330;
-        let t1332: S = t1331 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1337: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1320;
-        let t1338: S = t1294 + t1337;
-        let t1339: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1332;
-        let t1340: S = t1300 + t1339;
-        let t1341: S = t701 * t1338;
-        let t1342: S = t326 * t1341;
-        let t1343: S = t329 * t1338;
-        let t1344: S = t326 * t1343;
-        let t1345: S = -t1340;
-        let t1346: S = if ::mpc_runtime::Scalar::value(t328)
+        let t1409: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1408;
+        let t1410: S = t337 * t1402;
+        let t1411: S = t322 * t1409;
+        let t1412: S = t1410 + t1411;
+        let t1413: S = -t1412;
+        let t1414: S = t1413 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1419: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1402;
+        let t1420: S = t1376 + t1419;
+        let t1421: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1414;
+        let t1422: S = t1382 + t1421;
+        let t1423: S = t761 * t1420;
+        let t1424: S = t348 * t1423;
+        let t1425: S = t351 * t1420;
+        let t1426: S = t348 * t1425;
+        let t1427: S = -t1422;
+        let t1428: S = if ::mpc_runtime::Scalar::value(t350)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1340
+            t1422
         } else {
-            t1345
+            t1427
         };
-        let t1347: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1346;
-        let t1348: S = t341 * t1340;
-        let t1349: S = t328 * t1347;
-        let t1350: S = t1348 + t1349;
-        let t1351: S = -t1350;
-        let t1352: S = t1351 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1357: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1340;
-        let t1358: S = t1294 + t1357;
-        let t1359: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1352;
-        let t1360: S = t1300 + t1359;
-        let t1361: S = t706 * t1358;
-        let t1362: S = t352 * t1361;
-        let t1363: S = t355 * t1358;
-        let t1364: S = t352 * t1363;
-        let t1365: S = -t1360;
-        let t1366: S = if ::mpc_runtime::Scalar::value(t354)
+        let t1429: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1428;
+        let t1430: S = t365 * t1422;
+        let t1431: S = t350 * t1429;
+        let t1432: S = t1430 + t1431;
+        let t1433: S = -t1432;
+        let t1434: S = t1433 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1439: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1422;
+        let t1440: S = t1376 + t1439;
+        let t1441: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1434;
+        let t1442: S = t1382 + t1441;
+        let t1443: S = t767 * t1440;
+        let t1444: S = t376 * t1443;
+        let t1445: S = t379 * t1440;
+        let t1446: S = t376 * t1445;
+        let t1447: S = -t1442;
+        let t1448: S = if ::mpc_runtime::Scalar::value(t378)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1360
+            t1442
         } else {
-            t1365
+            t1447
         };
-        let t1367: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1366;
-        let t1368: S = t367 * t1360;
-        let t1369: S = t354 * t1367;
-        let t1370: S = t1368 + t1369;
-        let t1371: S = -t1370;
-        let t1372: S = t1371 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1373: S = t1322 + t1342;
-        let t1374: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1373;
-        let t1375: S = t1302 + t1374;
-        let t1376: S = t1362 + t1375;
-        let t1377: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1376;
-        let t1378: S = t1282 + t1377;
-        let t1379: S = t1324 + t1344;
-        let t1380: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1379;
-        let t1381: S = t1304 + t1380;
-        let t1382: S = t1364 + t1381;
-        let t1383: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1382;
-        let t1384: S = t1288 + t1383;
-        let t1385: S = t1320 + t1340;
-        let t1386: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1385;
-        let t1387: S = t1300 + t1386;
-        let t1388: S = t1360 + t1387;
-        let t1389: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1388;
-        let t1390: S = t1294 + t1389;
-        let t1391: S = t1332 + t1352;
-        let t1392: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1391;
-        let t1393: S = t1312 + t1392;
-        let t1394: S = t1372 + t1393;
-        let t1395: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1394;
-        let t1396: S = t1300 + t1395;
-        let t1397: S = t715 * t1390;
-        let t1398: S = t394 * t1397;
-        let t1399: S = t401 * t1390;
-        let t1400: S = t394 * t1399;
-        let t1401: S = -t1396;
-        let t1402: S = if ::mpc_runtime::Scalar::value(t400)
+        let t1449: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1448;
+        let t1450: S = t393 * t1442;
+        let t1451: S = t378 * t1449;
+        let t1452: S = t1450 + t1451;
+        let t1453: S = -t1452;
+        let t1454: S = t1453 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1455: S = t1404 + t1424;
+        let t1456: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1455;
+        let t1457: S = t1384 + t1456;
+        let t1458: S = t1444 + t1457;
+        let t1459: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1458;
+        let t1460: S = t1364 + t1459;
+        let t1461: S = t1406 + t1426;
+        let t1462: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1461;
+        let t1463: S = t1386 + t1462;
+        let t1464: S = t1446 + t1463;
+        let t1465: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1464;
+        let t1466: S = t1370 + t1465;
+        let t1467: S = t1402 + t1422;
+        let t1468: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1467;
+        let t1469: S = t1382 + t1468;
+        let t1470: S = t1442 + t1469;
+        let t1471: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1470;
+        let t1472: S = t1376 + t1471;
+        let t1473: S = t1414 + t1434;
+        let t1474: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1473;
+        let t1475: S = t1394 + t1474;
+        let t1476: S = t1454 + t1475;
+        let t1477: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1476;
+        let t1478: S = t1382 + t1477;
+        let t1479: S = t781 * t1472;
+        let t1480: S = t420 * t1479;
+        let t1481: S = t427 * t1472;
+        let t1482: S = t420 * t1481;
+        let t1483: S = -t1478;
+        let t1484: S = if ::mpc_runtime::Scalar::value(t426)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1396
+            t1478
         } else {
-            t1401
+            t1483
         };
-        let t1403: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1402;
-        let t1404: S = t413 * t1396;
-        let t1405: S = t400 * t1403;
-        let t1406: S = t1404 + t1405;
-        let t1407: S = -t1406;
-        let t1408: S = t1407 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1413: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1396;
-        let t1414: S = t1390 + t1413;
-        let t1415: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1408;
-        let t1416: S = t1396 + t1415;
-        let t1417: S = t720 * t1414;
-        let t1418: S = t424 * t1417;
-        let t1419: S = t427 * t1414;
-        let t1420: S = t424 * t1419;
-        let t1421: S = -t1416;
-        let t1422: S = if ::mpc_runtime::Scalar::value(t426)
+        let t1485: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1484;
+        let t1486: S = t441 * t1478;
+        let t1487: S = t426 * t1485;
+        let t1488: S = t1486 + t1487;
+        let t1489: S = -t1488;
+        let t1490: S = t1489 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1495: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1478;
+        let t1496: S = t1472 + t1495;
+        let t1497: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1490;
+        let t1498: S = t1478 + t1497;
+        let t1499: S = t787 * t1496;
+        let t1500: S = t452 * t1499;
+        let t1501: S = t455 * t1496;
+        let t1502: S = t452 * t1501;
+        let t1503: S = -t1498;
+        let t1504: S = if ::mpc_runtime::Scalar::value(t454)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1416
+            t1498
         } else {
-            t1421
+            t1503
         };
-        let t1423: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1422;
-        let t1424: S = t439 * t1416;
-        let t1425: S = t426 * t1423;
-        let t1426: S = t1424 + t1425;
-        let t1427: S = -t1426;
-        let t1428: S = t1427 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1433: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1416;
-        let t1434: S = t1390 + t1433;
-        let t1435: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1428;
-        let t1436: S = t1396 + t1435;
-        let t1437: S = t725 * t1434;
-        let t1438: S = t450 * t1437;
-        let t1439: S = t453 * t1434;
-        let t1440: S = t450 * t1439;
-        let t1441: S = -t1436;
-        let t1442: S = if ::mpc_runtime::Scalar::value(t452)
+        let t1505: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1504;
+        let t1506: S = t469 * t1498;
+        let t1507: S = t454 * t1505;
+        let t1508: S = t1506 + t1507;
+        let t1509: S = -t1508;
+        let t1510: S = t1509 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1515: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1498;
+        let t1516: S = t1472 + t1515;
+        let t1517: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1510;
+        let t1518: S = t1478 + t1517;
+        let t1519: S = t793 * t1516;
+        let t1520: S = t480 * t1519;
+        let t1521: S = t483 * t1516;
+        let t1522: S = t480 * t1521;
+        let t1523: S = -t1518;
+        let t1524: S = if ::mpc_runtime::Scalar::value(t482)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1436
+            t1518
         } else {
-            t1441
+            t1523
         };
-        let t1443: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1442;
-        let t1444: S = t465 * t1436;
-        let t1445: S = t452 * t1443;
-        let t1446: S = t1444 + t1445;
-        let t1447: S = -t1446;
-        let t1448: S = t1447 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1453: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1436;
-        let t1454: S = t1390 + t1453;
-        let t1455: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1448;
-        let t1456: S = t1396 + t1455;
-        let t1457: S = t730 * t1454;
-        let t1458: S = t476 * t1457;
-        let t1459: S = t479 * t1454;
-        let t1460: S = t476 * t1459;
-        let t1461: S = -t1456;
-        let t1462: S = if ::mpc_runtime::Scalar::value(t478)
+        let t1525: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1524;
+        let t1526: S = t497 * t1518;
+        let t1527: S = t482 * t1525;
+        let t1528: S = t1526 + t1527;
+        let t1529: S = -t1528;
+        let t1530: S = t1529 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1535: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1518;
+        let t1536: S = t1472 + t1535;
+        let t1537: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1530;
+        let t1538: S = t1478 + t1537;
+        let t1539: S = t799 * t1536;
+        let t1540: S = t508 * t1539;
+        let t1541: S = t511 * t1536;
+        let t1542: S = t508 * t1541;
+        let t1543: S = -t1538;
+        let t1544: S = if ::mpc_runtime::Scalar::value(t510)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1456
+            t1538
         } else {
-            t1461
+            t1543
         };
-        let t1463: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1462;
-        let t1464: S = t491 * t1456;
-        let t1465: S = t478 * t1463;
-        let t1466: S = t1464 + t1465;
-        let t1467: S = -t1466;
-        let t1468: S = t1467 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1469: S = t1418 + t1438;
-        let t1470: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1469;
-        let t1471: S = t1398 + t1470;
-        let t1472: S = t1458 + t1471;
-        let t1473: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1472;
-        let t1474: S = t1378 + t1473;
-        let t1475: S = t1420 + t1440;
-        let t1476: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1475;
-        let t1477: S = t1400 + t1476;
-        let t1478: S = t1460 + t1477;
-        let t1479: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1478;
-        let t1480: S = t1384 + t1479;
-        let t1481: S = t1416 + t1436;
-        let t1482: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1481;
-        let t1483: S = t1396 + t1482;
-        let t1484: S = t1456 + t1483;
-        let t1485: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1484;
-        let t1486: S = t1390 + t1485;
-        let t1487: S = t1428 + t1448;
-        let t1488: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1487;
-        let t1489: S = t1408 + t1488;
-        let t1490: S = t1468 + t1489;
-        let t1491: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1490;
-        let t1492: S = t1396 + t1491;
-        let t1493: S = t739 * t1486;
-        let t1494: S = t518 * t1493;
-        let t1495: S = t525 * t1486;
-        let t1496: S = t518 * t1495;
-        let t1497: S = -t1492;
-        let t1498: S = if ::mpc_runtime::Scalar::value(t524)
+        let t1545: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1544;
+        let t1546: S = t525 * t1538;
+        let t1547: S = t510 * t1545;
+        let t1548: S = t1546 + t1547;
+        let t1549: S = -t1548;
+        let t1550: S = t1549 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1551: S = t1500 + t1520;
+        let t1552: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1551;
+        let t1553: S = t1480 + t1552;
+        let t1554: S = t1540 + t1553;
+        let t1555: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1554;
+        let t1556: S = t1460 + t1555;
+        let t1557: S = t1502 + t1522;
+        let t1558: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1557;
+        let t1559: S = t1482 + t1558;
+        let t1560: S = t1542 + t1559;
+        let t1561: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1560;
+        let t1562: S = t1466 + t1561;
+        let t1563: S = t1498 + t1518;
+        let t1564: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1563;
+        let t1565: S = t1478 + t1564;
+        let t1566: S = t1538 + t1565;
+        let t1567: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1566;
+        let t1568: S = t1472 + t1567;
+        let t1569: S = t1510 + t1530;
+        let t1570: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1569;
+        let t1571: S = t1490 + t1570;
+        let t1572: S = t1550 + t1571;
+        let t1573: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1572;
+        let t1574: S = t1478 + t1573;
+        let t1575: S = t813 * t1568;
+        let t1576: S = t552 * t1575;
+        let t1577: S = t559 * t1568;
+        let t1578: S = t552 * t1577;
+        let t1579: S = -t1574;
+        let t1580: S = if ::mpc_runtime::Scalar::value(t558)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1492
+            t1574
         } else {
-            t1497
+            t1579
         };
-        let t1499: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1498;
-        let t1500: S = t537 * t1492;
-        let t1501: S = t524 * t1499;
-        let t1502: S = t1500 + t1501;
-        let t1503: S = -t1502;
-        let t1504: S = t1503 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1509: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1492;
-        let t1510: S = t1486 + t1509;
-        let t1511: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1504;
-        let t1512: S = t1492 + t1511;
-        let t1513: S = t744 * t1510;
-        let t1514: S = t548 * t1513;
-        let t1515: S = t551 * t1510;
-        let t1516: S = t548 * t1515;
-        let t1517: S = -t1512;
-        let t1518: S = if ::mpc_runtime::Scalar::value(t550)
+        let t1581: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1580;
+        let t1582: S = t573 * t1574;
+        let t1583: S = t558 * t1581;
+        let t1584: S = t1582 + t1583;
+        let t1585: S = -t1584;
+        let t1586: S = t1585 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1591: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1574;
+        let t1592: S = t1568 + t1591;
+        let t1593: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1586;
+        let t1594: S = t1574 + t1593;
+        let t1595: S = t819 * t1592;
+        let t1596: S = t584 * t1595;
+        let t1597: S = t587 * t1592;
+        let t1598: S = t584 * t1597;
+        let t1599: S = -t1594;
+        let t1600: S = if ::mpc_runtime::Scalar::value(t586)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1512
+            t1594
         } else {
-            t1517
+            t1599
         };
-        let t1519: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1518;
-        let t1520: S = t563 * t1512;
-        let t1521: S = t550 * t1519;
-        let t1522: S = t1520 + t1521;
-        let t1523: S = -t1522;
-        let t1524: S = t1523 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1529: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1512;
-        let t1530: S = t1486 + t1529;
-        let t1531: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1524;
-        let t1532: S = t1492 + t1531;
-        let t1533: S = t749 * t1530;
-        let t1534: S = t574 * t1533;
-        let t1535: S = t577 * t1530;
-        let t1536: S = t574 * t1535;
-        let t1537: S = -t1532;
-        let t1538: S = if ::mpc_runtime::Scalar::value(t576)
+        let t1601: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1600;
+        let t1602: S = t601 * t1594;
+        let t1603: S = t586 * t1601;
+        let t1604: S = t1602 + t1603;
+        let t1605: S = -t1604;
+        let t1606: S = t1605 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1611: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1594;
+        let t1612: S = t1568 + t1611;
+        let t1613: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1606;
+        let t1614: S = t1574 + t1613;
+        let t1615: S = t825 * t1612;
+        let t1616: S = t612 * t1615;
+        let t1617: S = t615 * t1612;
+        let t1618: S = t612 * t1617;
+        let t1619: S = -t1614;
+        let t1620: S = if ::mpc_runtime::Scalar::value(t614)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1532
+            t1614
         } else {
-            t1537
+            t1619
         };
-        let t1539: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1538;
-        let t1540: S = t589 * t1532;
-        let t1541: S = t576 * t1539;
-        let t1542: S = t1540 + t1541;
-        let t1543: S = -t1542;
-        let t1544: S = t1543 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1549: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1532;
-        let t1550: S = t1486 + t1549;
-        let t1551: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1544;
-        let t1552: S = t1492 + t1551;
-        let t1553: S = t754 * t1550;
-        let t1554: S = t600 * t1553;
-        let t1555: S = t603 * t1550;
-        let t1556: S = t600 * t1555;
-        let t1557: S = -t1552;
-        let t1558: S = if ::mpc_runtime::Scalar::value(t602)
+        let t1621: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1620;
+        let t1622: S = t629 * t1614;
+        let t1623: S = t614 * t1621;
+        let t1624: S = t1622 + t1623;
+        let t1625: S = -t1624;
+        let t1626: S = t1625 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1631: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1614;
+        let t1632: S = t1568 + t1631;
+        let t1633: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1626;
+        let t1634: S = t1574 + t1633;
+        let t1635: S = t831 * t1632;
+        let t1636: S = t640 * t1635;
+        let t1637: S = t643 * t1632;
+        let t1638: S = t640 * t1637;
+        let t1639: S = -t1634;
+        let t1640: S = if ::mpc_runtime::Scalar::value(t642)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1552
+            t1634
         } else {
-            t1557
+            t1639
         };
-        let t1559: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1558;
-        let t1560: S = t615 * t1552;
-        let t1561: S = t602 * t1559;
-        let t1562: S = t1560 + t1561;
-        let t1563: S = -t1562;
-        let t1564: S = t1563 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1565: S = t1514 + t1534;
-        let t1566: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1565;
-        let t1567: S = t1494 + t1566;
-        let t1568: S = t1554 + t1567;
-        let t1569: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1568;
-        let t1570: S = t1474 + t1569;
-        let t1571: S = t1516 + t1536;
-        let t1572: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1571;
-        let t1573: S = t1496 + t1572;
-        let t1574: S = t1556 + t1573;
-        let t1575: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1574;
-        let t1576: S = t1480 + t1575;
-        let t1577: S = t1512 + t1532;
-        let t1578: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1577;
-        let t1579: S = t1492 + t1578;
-        let t1580: S = t1552 + t1579;
-        let t1581: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1580;
-        let t1582: S = t1486 + t1581;
-        let t1583: S = t1524 + t1544;
-        let t1584: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1583;
-        let t1585: S = t1504 + t1584;
-        let t1586: S = t1564 + t1585;
-        let t1587: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1586;
-        let t1588: S = t1492 + t1587;
-        let t1594: S = t52
+        let t1641: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1640;
+        let t1642: S = t657 * t1634;
+        let t1643: S = t642 * t1641;
+        let t1644: S = t1642 + t1643;
+        let t1645: S = -t1644;
+        let t1646: S = t1645 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1647: S = t1596 + t1616;
+        let t1648: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1647;
+        let t1649: S = t1576 + t1648;
+        let t1650: S = t1636 + t1649;
+        let t1651: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1650;
+        let t1652: S = t1556 + t1651;
+        let t1653: S = t1598 + t1618;
+        let t1654: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1653;
+        let t1655: S = t1578 + t1654;
+        let t1656: S = t1638 + t1655;
+        let t1657: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1656;
+        let t1658: S = t1562 + t1657;
+        let t1659: S = t1594 + t1614;
+        let t1660: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1659;
+        let t1661: S = t1574 + t1660;
+        let t1662: S = t1634 + t1661;
+        let t1663: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1662;
+        let t1664: S = t1568 + t1663;
+        let t1665: S = t1606 + t1626;
+        let t1666: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1665;
+        let t1667: S = t1586 + t1666;
+        let t1668: S = t1646 + t1667;
+        let t1669: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1668;
+        let t1670: S = t1574 + t1669;
+        let t1676: S = t56
             * <S as ::mpc_runtime::Scalar>::constant(0.011870845204178538);
-        let t1595: S = t54
+        let t1677: S = t59
             * <S as ::mpc_runtime::Scalar>::constant(0.011870845204178538);
-        let t1597: S = if ::mpc_runtime::Scalar::value(t49)
+        let t1679: S = if ::mpc_runtime::Scalar::value(t53)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
             <S as ::mpc_runtime::Scalar>::constant(0.011870845204178538)
         } else {
             <S as ::mpc_runtime::Scalar>::constant(-0.011870845204178538)
         };
-        let t1598: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1597;
-        let t1599: S = t58
+        let t1680: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1679;
+        let t1681: S = t64
             * <S as ::mpc_runtime::Scalar>::constant(0.011870845204178538);
-        let t1600: S = t49 * t1598;
-        let t1601: S = t1599 + t1600;
-        let t1602: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1601;
-        let t1603: S = t1602 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1605: S = if ::mpc_runtime::Scalar::value(t51)
+        let t1682: S = t53 * t1680;
+        let t1683: S = t1681 + t1682;
+        let t1684: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1683;
+        let t1685: S = t1684 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1687: S = if ::mpc_runtime::Scalar::value(t55)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
             <S as ::mpc_runtime::Scalar>::constant(-0.23809523809523814)
         } else {
             <S as ::mpc_runtime::Scalar>::constant(0.23809523809523814)
         };
-        let t1606: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1605;
-        let t1607: S = t64
+        let t1688: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1687;
+        let t1689: S = t70
             * <S as ::mpc_runtime::Scalar>::constant(-0.23809523809523814);
-        let t1608: S = t51 * t1606;
-        let t1609: S = t1607 + t1608;
-        let t1610: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1609;
-        let t1611: S = t1610 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1615: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1603;
-        let t1616: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1611;
-        let t1617: S = t657
+        let t1690: S = t55 * t1688;
+        let t1691: S = t1689 + t1690;
+        let t1692: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1691;
+        let t1693: S = t1692 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1697: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1685;
+        let t1698: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1693;
+        let t1699: S = t701
             * <S as ::mpc_runtime::Scalar>::constant(-0.0011904761904761908);
-        let t1618: S = t78 * t1615;
-        let t1619: S = t75 * t1617;
-        let t1620: S = t1618 + t1619;
-        let t1621: S = t78
+        let t1700: S = t84 * t1697;
+        let t1701: S = t81 * t1699;
+        let t1702: S = t1700 + t1701;
+        let t1703: S = t84
             * <S as ::mpc_runtime::Scalar>::constant(-0.0011904761904761908);
-        let t1622: S = t80 * t1615;
-        let t1623: S = t75 * t1621;
-        let t1624: S = t1622 + t1623;
-        let t1625: S = -t1615;
-        let t1626: S = if ::mpc_runtime::Scalar::value(t75)
+        let t1704: S = t87 * t1697;
+        let t1705: S = t81 * t1703;
+        let t1706: S = t1704 + t1705;
+        let t1707: S = -t1697;
+        let t1708: S = if ::mpc_runtime::Scalar::value(t81)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1615
+            t1697
         } else {
-            t1625
+            t1707
         };
-        let t1627: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1626;
-        let t1628: S = t84 * t1615;
-        let t1629: S = t75 * t1627;
-        let t1630: S = t1628 + t1629;
-        let t1631: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1630;
-        let t1632: S = t1631 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1633: S = -t1616;
-        let t1634: S = if ::mpc_runtime::Scalar::value(t77)
+        let t1709: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1708;
+        let t1710: S = t92 * t1697;
+        let t1711: S = t81 * t1709;
+        let t1712: S = t1710 + t1711;
+        let t1713: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1712;
+        let t1714: S = t1713 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1715: S = -t1698;
+        let t1716: S = if ::mpc_runtime::Scalar::value(t83)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1616
+            t1698
         } else {
-            t1633
+            t1715
         };
-        let t1635: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1634;
-        let t1636: S = t90 * t1616;
-        let t1637: S = t77 * t1635;
-        let t1638: S = t1636 + t1637;
-        let t1639: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1638;
-        let t1640: S = t1639 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1643: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1616;
-        let t1644: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1632;
-        let t1645: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1640;
-        let t1646: S = t660 * t1643;
-        let t1647: S = t105 * t1644;
-        let t1648: S = t102 * t1646;
-        let t1649: S = t1647 + t1648;
-        let t1650: S = t105 * t1643;
-        let t1651: S = t107 * t1644;
-        let t1652: S = t102 * t1650;
-        let t1653: S = t1651 + t1652;
-        let t1654: S = -t1644;
-        let t1655: S = if ::mpc_runtime::Scalar::value(t102)
+        let t1717: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1716;
+        let t1718: S = t98 * t1698;
+        let t1719: S = t83 * t1717;
+        let t1720: S = t1718 + t1719;
+        let t1721: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1720;
+        let t1722: S = t1721 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1725: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1698;
+        let t1726: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1714;
+        let t1727: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1722;
+        let t1728: S = t705 * t1725;
+        let t1729: S = t113 * t1726;
+        let t1730: S = t110 * t1728;
+        let t1731: S = t1729 + t1730;
+        let t1732: S = t113 * t1725;
+        let t1733: S = t116 * t1726;
+        let t1734: S = t110 * t1732;
+        let t1735: S = t1733 + t1734;
+        let t1736: S = -t1726;
+        let t1737: S = if ::mpc_runtime::Scalar::value(t110)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1644
+            t1726
         } else {
-            t1654
+            t1736
         };
-        let t1656: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1655;
-        let t1657: S = t111 * t1644;
-        let t1658: S = t102 * t1656;
-        let t1659: S = t1657 + t1658;
-        let t1660: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1659;
-        let t1661: S = t1660 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1662: S = -t1645;
-        let t1663: S = if ::mpc_runtime::Scalar::value(t104)
+        let t1738: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1737;
+        let t1739: S = t121 * t1726;
+        let t1740: S = t110 * t1738;
+        let t1741: S = t1739 + t1740;
+        let t1742: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1741;
+        let t1743: S = t1742 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1744: S = -t1727;
+        let t1745: S = if ::mpc_runtime::Scalar::value(t112)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1645
+            t1727
         } else {
-            t1662
+            t1744
         };
-        let t1664: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1663;
-        let t1665: S = t117 * t1645;
-        let t1666: S = t104 * t1664;
-        let t1667: S = t1665 + t1666;
-        let t1668: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1667;
-        let t1669: S = t1668 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1670: S = t1594 + t1620;
-        let t1671: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1670;
-        let t1672: S = t1649 + t1671;
-        let t1673: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1672;
-        let t1674: S = t1595 + t1624;
-        let t1675: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1674;
-        let t1676: S = t1653 + t1675;
-        let t1677: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1676;
-        let t1678: S = <S as ::mpc_runtime::Scalar>::constant(-0.23809523809523814)
-            + t1616;
-        let t1679: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1678;
-        let t1680: S = t1645 + t1679;
-        let t1681: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1680;
-        let t1682: S = t1603 + t1632;
-        let t1683: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1682;
-        let t1684: S = <S as ::mpc_runtime::Scalar>::constant(2.3741690408357075)
-            + t1683;
-        let t1685: S = t1661 + t1684;
-        let t1686: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1685;
-        let t1687: S = t1611 + t1640;
-        let t1688: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1687;
-        let t1689: S = <S as ::mpc_runtime::Scalar>::constant(-47.61904761904763)
-            + t1688;
-        let t1690: S = t1669 + t1689;
-        let t1691: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1690;
-        let t1692: S = t667 * t1681;
-        let t1693: S = t153 * t1686;
-        let t1694: S = t146 * t1692;
-        let t1695: S = t1693 + t1694;
-        let t1696: S = t153 * t1681;
-        let t1697: S = t155 * t1686;
-        let t1698: S = t146 * t1696;
-        let t1699: S = t1697 + t1698;
-        let t1700: S = -t1686;
-        let t1701: S = if ::mpc_runtime::Scalar::value(t146)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1686
-        } else {
-            t1700
-        };
-        let t1702: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1701;
-        let t1703: S = t159 * t1686;
-        let t1704: S = t146 * t1702;
-        let t1705: S = t1703 + t1704;
-        let t1706: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1705;
-        let t1707: S = t1706 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1708: S = -t1691;
-        let t1709: S = if ::mpc_runtime::Scalar::value(t152)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1691
-        } else {
-            t1708
-        };
-        let t1710: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1709;
-        let t1711: S = t165 * t1691;
-        let t1712: S = t152 * t1710;
-        let t1713: S = t1711 + t1712;
-        let t1714: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1713;
-        let t1715: S = t1714 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1720: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1691;
-        let t1721: S = t1681 + t1720;
-        let t1722: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1707;
-        let t1723: S = t1686 + t1722;
-        let t1724: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1715;
-        let t1725: S = t1691 + t1724;
-        let t1726: S = t672 * t1721;
-        let t1727: S = t179 * t1723;
-        let t1728: S = t176 * t1726;
-        let t1729: S = t1727 + t1728;
-        let t1730: S = t179 * t1721;
-        let t1731: S = t181 * t1723;
-        let t1732: S = t176 * t1730;
-        let t1733: S = t1731 + t1732;
-        let t1734: S = -t1723;
-        let t1735: S = if ::mpc_runtime::Scalar::value(t176)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1723
-        } else {
-            t1734
-        };
-        let t1736: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1735;
-        let t1737: S = t185 * t1723;
-        let t1738: S = t176 * t1736;
-        let t1739: S = t1737 + t1738;
-        let t1740: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1739;
-        let t1741: S = t1740 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1742: S = -t1725;
-        let t1743: S = if ::mpc_runtime::Scalar::value(t178)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1725
-        } else {
-            t1742
-        };
-        let t1744: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1743;
-        let t1745: S = t191 * t1725;
-        let t1746: S = t178 * t1744;
-        let t1747: S = t1745 + t1746;
-        let t1748: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1747;
-        let t1749: S = t1748 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1754: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1725;
-        let t1755: S = t1681 + t1754;
-        let t1756: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1741;
-        let t1757: S = t1686 + t1756;
-        let t1758: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1749;
-        let t1759: S = t1691 + t1758;
-        let t1760: S = t677 * t1755;
-        let t1761: S = t205 * t1757;
-        let t1762: S = t202 * t1760;
-        let t1763: S = t1761 + t1762;
-        let t1764: S = t205 * t1755;
-        let t1765: S = t207 * t1757;
-        let t1766: S = t202 * t1764;
-        let t1767: S = t1765 + t1766;
-        let t1768: S = -t1757;
-        let t1769: S = if ::mpc_runtime::Scalar::value(t202)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1757
-        } else {
-            t1768
-        };
-        let t1770: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1769;
-        let t1771: S = t211 * t1757;
-        let t1772: S = t202 * t1770;
-        let t1773: S = t1771 + t1772;
-        let t1774: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1773;
-        let t1775: S = t1774 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1776: S = -t1759;
-        let t1777: S = if ::mpc_runtime::Scalar::value(t204)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1759
-        } else {
-            t1776
-        };
-        let t1778: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1777;
-        let t1779: S = t217 * t1759;
-        let t1780: S = t204 * t1778;
+        let t1746: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1745;
+        let t1747: S = t127 * t1727;
+        let t1748: S = t112 * t1746;
+        let t1749: S = t1747 + t1748;
+        let t1750: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1749;
+        let t1751: S = t1750 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1752: S = t1676 + t1702;
+        let t1753: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1752;
+        let t1754: S = t1731 + t1753;
+        let t1755: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1754;
+        let t1756: S = t1677 + t1706;
+        let t1757: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1756;
+        let t1758: S = t1735 + t1757;
+        let t1759: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1758;
+        let t1760: S = <S as ::mpc_runtime::Scalar>::constant(-0.23809523809523814)
+            + t1698;
+        let t1761: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1760;
+        let t1762: S = t1727 + t1761;
+        let t1763: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1762;
+        let t1764: S = t1685 + t1714;
+        let t1765: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1764;
+        let t1766: S = <S as ::mpc_runtime::Scalar>::constant(2.3741690408357075)
+            + t1765;
+        let t1767: S = t1743 + t1766;
+        let t1768: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1767;
+        let t1769: S = t1693 + t1722;
+        let t1770: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1769;
+        let t1771: S = <S as ::mpc_runtime::Scalar>::constant(-47.61904761904763)
+            + t1770;
+        let t1772: S = t1751 + t1771;
+        let t1773: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1772;
+        let t1774: S = t717 * t1763;
+        let t1775: S = t163 * t1768;
+        let t1776: S = t156 * t1774;
+        let t1777: S = t1775 + t1776;
+        let t1778: S = t163 * t1763;
+        let t1779: S = t166 * t1768;
+        let t1780: S = t156 * t1778;
         let t1781: S = t1779 + t1780;
-        let t1782: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1781;
-        let t1783: S = t1782 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1788: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1759;
-        let t1789: S = t1681 + t1788;
-        let t1790: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1775;
-        let t1791: S = t1686 + t1790;
-        let t1792: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1783;
-        let t1793: S = t1691 + t1792;
-        let t1794: S = t682 * t1789;
-        let t1795: S = t231 * t1791;
-        let t1796: S = t228 * t1794;
-        let t1797: S = t1795 + t1796;
-        let t1798: S = t231 * t1789;
-        let t1799: S = t233 * t1791;
-        let t1800: S = t228 * t1798;
-        let t1801: S = t1799 + t1800;
-        let t1802: S = -t1791;
-        let t1803: S = if ::mpc_runtime::Scalar::value(t228)
+        let t1782: S = -t1768;
+        let t1783: S = if ::mpc_runtime::Scalar::value(t156)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1791
+            t1768
         } else {
-            t1802
+            t1782
         };
-        let t1804: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1803;
-        let t1805: S = t237 * t1791;
-        let t1806: S = t228 * t1804;
-        let t1807: S = t1805 + t1806;
-        let t1808: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1807;
-        let t1809: S = t1808 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1810: S = -t1793;
-        let t1811: S = if ::mpc_runtime::Scalar::value(t230)
+        let t1784: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1783;
+        let t1785: S = t171 * t1768;
+        let t1786: S = t156 * t1784;
+        let t1787: S = t1785 + t1786;
+        let t1788: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1787;
+        let t1789: S = t1788 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1790: S = -t1773;
+        let t1791: S = if ::mpc_runtime::Scalar::value(t162)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1793
+            t1773
         } else {
-            t1810
+            t1790
         };
-        let t1812: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1811;
-        let t1813: S = t243 * t1793;
-        let t1814: S = t230 * t1812;
+        let t1792: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1791;
+        let t1793: S = t177 * t1773;
+        let t1794: S = t162 * t1792;
+        let t1795: S = t1793 + t1794;
+        let t1796: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1795;
+        let t1797: S = t1796 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1802: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1773;
+        let t1803: S = t1763 + t1802;
+        let t1804: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1789;
+        let t1805: S = t1768 + t1804;
+        let t1806: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1797;
+        let t1807: S = t1773 + t1806;
+        let t1808: S = t723 * t1803;
+        let t1809: S = t191 * t1805;
+        let t1810: S = t188 * t1808;
+        let t1811: S = t1809 + t1810;
+        let t1812: S = t191 * t1803;
+        let t1813: S = t194 * t1805;
+        let t1814: S = t188 * t1812;
         let t1815: S = t1813 + t1814;
-        let t1816: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1815;
-        let t1817: S = t1816 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1818: S = t1729 + t1763;
-        let t1819: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1818;
-        let t1820: S = t1695 + t1819;
-        let t1821: S = t1797 + t1820;
-        let t1822: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1821;
-        let t1823: S = t1673 + t1822;
-        let t1824: S = t1733 + t1767;
-        let t1825: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1824;
-        let t1826: S = t1699 + t1825;
-        let t1827: S = t1801 + t1826;
-        let t1828: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1827;
-        let t1829: S = t1677 + t1828;
-        let t1830: S = t1725 + t1759;
-        let t1831: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1830;
-        let t1832: S = t1691 + t1831;
-        let t1833: S = t1793 + t1832;
-        let t1834: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1833;
-        let t1835: S = t1681 + t1834;
-        let t1836: S = t1741 + t1775;
-        let t1837: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1836;
-        let t1838: S = t1707 + t1837;
-        let t1839: S = t1809 + t1838;
-        let t1840: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1839;
-        let t1841: S = t1686 + t1840;
-        let t1842: S = t1749 + t1783;
-        let t1843: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1842;
-        let t1844: S = t1715 + t1843;
-        let t1845: S = t1817 + t1844;
-        let t1846: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1845;
-        let t1847: S = t1691 + t1846;
-        let t1848: S = t691 * t1835;
-        let t1849: S = t277 * t1841;
-        let t1850: S = t270 * t1848;
-        let t1851: S = t1849 + t1850;
-        let t1852: S = t277 * t1835;
-        let t1853: S = t279 * t1841;
-        let t1854: S = t270 * t1852;
+        let t1816: S = -t1805;
+        let t1817: S = if ::mpc_runtime::Scalar::value(t188)
+            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
+        {
+            t1805
+        } else {
+            t1816
+        };
+        let t1818: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1817;
+        let t1819: S = t199 * t1805;
+        let t1820: S = t188 * t1818;
+        let t1821: S = t1819 + t1820;
+        let t1822: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1821;
+        let t1823: S = t1822 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1824: S = -t1807;
+        let t1825: S = if ::mpc_runtime::Scalar::value(t190)
+            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
+        {
+            t1807
+        } else {
+            t1824
+        };
+        let t1826: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1825;
+        let t1827: S = t205 * t1807;
+        let t1828: S = t190 * t1826;
+        let t1829: S = t1827 + t1828;
+        let t1830: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1829;
+        let t1831: S = t1830 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1836: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1807;
+        let t1837: S = t1763 + t1836;
+        let t1838: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1823;
+        let t1839: S = t1768 + t1838;
+        let t1840: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1831;
+        let t1841: S = t1773 + t1840;
+        let t1842: S = t729 * t1837;
+        let t1843: S = t219 * t1839;
+        let t1844: S = t216 * t1842;
+        let t1845: S = t1843 + t1844;
+        let t1846: S = t219 * t1837;
+        let t1847: S = t222 * t1839;
+        let t1848: S = t216 * t1846;
+        let t1849: S = t1847 + t1848;
+        let t1850: S = -t1839;
+        let t1851: S = if ::mpc_runtime::Scalar::value(t216)
+            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
+        {
+            t1839
+        } else {
+            t1850
+        };
+        let t1852: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1851;
+        let t1853: S = t227 * t1839;
+        let t1854: S = t216 * t1852;
         let t1855: S = t1853 + t1854;
-        let t1856: S = -t1841;
-        let t1857: S = if ::mpc_runtime::Scalar::value(t270)
+        let t1856: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1855;
+        let t1857: S = t1856 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1858: S = -t1841;
+        let t1859: S = if ::mpc_runtime::Scalar::value(t218)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
             t1841
         } else {
-            t1856
+            t1858
         };
-        let t1858: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1857;
-        let t1859: S = t283 * t1841;
-        let t1860: S = t270 * t1858;
-        let t1861: S = t1859 + t1860;
-        let t1862: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1861;
-        let t1863: S = t1862 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1864: S = -t1847;
-        let t1865: S = if ::mpc_runtime::Scalar::value(t276)
+        let t1860: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1859;
+        let t1861: S = t233 * t1841;
+        let t1862: S = t218 * t1860;
+        let t1863: S = t1861 + t1862;
+        let t1864: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1863;
+        let t1865: S = t1864 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1870: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1841;
+        let t1871: S = t1763 + t1870;
+        let t1872: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1857;
+        let t1873: S = t1768 + t1872;
+        let t1874: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1865;
+        let t1875: S = t1773 + t1874;
+        let t1876: S = t735 * t1871;
+        let t1877: S = t247 * t1873;
+        let t1878: S = t244 * t1876;
+        let t1879: S = t1877 + t1878;
+        let t1880: S = t247 * t1871;
+        let t1881: S = t250 * t1873;
+        let t1882: S = t244 * t1880;
+        let t1883: S = t1881 + t1882;
+        let t1884: S = -t1873;
+        let t1885: S = if ::mpc_runtime::Scalar::value(t244)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1847
+            t1873
         } else {
-            t1864
+            t1884
         };
-        let t1866: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1865;
-        let t1867: S = t289 * t1847;
-        let t1868: S = t276 * t1866;
-        let t1869: S = t1867 + t1868;
-        let t1870: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1869;
-        let t1871: S = t1870 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1876: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1847;
-        let t1877: S = t1835 + t1876;
-        let t1878: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1863;
-        let t1879: S = t1841 + t1878;
-        let t1880: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1871;
-        let t1881: S = t1847 + t1880;
-        let t1882: S = t696 * t1877;
-        let t1883: S = t303 * t1879;
-        let t1884: S = t300 * t1882;
-        let t1885: S = t1883 + t1884;
-        let t1886: S = t303 * t1877;
-        let t1887: S = t305 * t1879;
-        let t1888: S = t300 * t1886;
+        let t1886: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1885;
+        let t1887: S = t255 * t1873;
+        let t1888: S = t244 * t1886;
         let t1889: S = t1887 + t1888;
-        let t1890: S = -t1879;
-        let t1891: S = if ::mpc_runtime::Scalar::value(t300)
+        let t1890: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1889;
+        let t1891: S = t1890 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1892: S = -t1875;
+        let t1893: S = if ::mpc_runtime::Scalar::value(t246)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1879
+            t1875
         } else {
-            t1890
+            t1892
         };
-        let t1892: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1891;
-        let t1893: S = t309 * t1879;
-        let t1894: S = t300 * t1892;
-        let t1895: S = t1893 + t1894;
-        let t1896: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1895;
-        let t1897: S = t1896 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1898: S = -t1881;
-        let t1899: S = if ::mpc_runtime::Scalar::value(t302)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1881
-        } else {
-            t1898
-        };
-        let t1900: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1899;
-        let t1901: S = t315 * t1881;
-        let t1902: S = t302 * t1900;
-        let t1903: S = t1901 + t1902;
-        let t1904: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1903;
-        let t1905: S = t1904 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1910: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1881;
-        let t1911: S = t1835 + t1910;
-        let t1912: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1897;
-        let t1913: S = t1841 + t1912;
-        let t1914: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1905;
-        let t1915: S = t1847 + t1914;
-        let t1916: S = t701 * t1911;
-        let t1917: S = t329 * t1913;
-        let t1918: S = t326 * t1916;
-        let t1919: S = t1917 + t1918;
-        let t1920: S = t329 * t1911;
-        let t1921: S = t331 * t1913;
-        let t1922: S = t326 * t1920;
-        let t1923: S = t1921 + t1922;
-        let t1924: S = -t1913;
-        let t1925: S = if ::mpc_runtime::Scalar::value(t326)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1913
-        } else {
-            t1924
-        };
-        let t1926: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1925;
-        let t1927: S = t335 * t1913;
-        let t1928: S = t326 * t1926;
-        let t1929: S = t1927 + t1928;
-        let t1930: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1929;
-        let t1931: S = t1930 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1932: S = -t1915;
-        let t1933: S = if ::mpc_runtime::Scalar::value(t328)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1915
-        } else {
-            t1932
-        };
-        let t1934: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1933;
-        let t1935: S = t341 * t1915;
-        let t1936: S = t328 * t1934;
+        let t1894: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1893;
+        let t1895: S = t261 * t1875;
+        let t1896: S = t246 * t1894;
+        let t1897: S = t1895 + t1896;
+        let t1898: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1897;
+        let t1899: S = t1898 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1900: S = t1811 + t1845;
+        let t1901: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1900;
+        let t1902: S = t1777 + t1901;
+        let t1903: S = t1879 + t1902;
+        let t1904: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1903;
+        let t1905: S = t1755 + t1904;
+        let t1906: S = t1815 + t1849;
+        let t1907: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1906;
+        let t1908: S = t1781 + t1907;
+        let t1909: S = t1883 + t1908;
+        let t1910: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1909;
+        let t1911: S = t1759 + t1910;
+        let t1912: S = t1807 + t1841;
+        let t1913: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1912;
+        let t1914: S = t1773 + t1913;
+        let t1915: S = t1875 + t1914;
+        let t1916: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1915;
+        let t1917: S = t1763 + t1916;
+        let t1918: S = t1823 + t1857;
+        let t1919: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1918;
+        let t1920: S = t1789 + t1919;
+        let t1921: S = t1891 + t1920;
+        let t1922: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1921;
+        let t1923: S = t1768 + t1922;
+        let t1924: S = t1831 + t1865;
+        let t1925: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1924;
+        let t1926: S = t1797 + t1925;
+        let t1927: S = t1899 + t1926;
+        let t1928: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1927;
+        let t1929: S = t1773 + t1928;
+        let t1930: S = t749 * t1917;
+        let t1931: S = t295 * t1923;
+        let t1932: S = t288 * t1930;
+        let t1933: S = t1931 + t1932;
+        let t1934: S = t295 * t1917;
+        let t1935: S = t298 * t1923;
+        let t1936: S = t288 * t1934;
         let t1937: S = t1935 + t1936;
-        let t1938: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1937;
-        let t1939: S = t1938 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1944: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1915;
-        let t1945: S = t1835 + t1944;
-        let t1946: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1931;
-        let t1947: S = t1841 + t1946;
-        let t1948: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1939;
-        let t1949: S = t1847 + t1948;
-        let t1950: S = t706 * t1945;
-        let t1951: S = t355 * t1947;
-        let t1952: S = t352 * t1950;
-        let t1953: S = t1951 + t1952;
-        let t1954: S = t355 * t1945;
-        let t1955: S = t357 * t1947;
-        let t1956: S = t352 * t1954;
-        let t1957: S = t1955 + t1956;
-        let t1958: S = -t1947;
-        let t1959: S = if ::mpc_runtime::Scalar::value(t352)
+        let t1938: S = -t1923;
+        let t1939: S = if ::mpc_runtime::Scalar::value(t288)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1947
+            t1923
         } else {
-            t1958
+            t1938
         };
-        let t1960: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1959;
-        let t1961: S = t361 * t1947;
-        let t1962: S = t352 * t1960;
-        let t1963: S = t1961 + t1962;
-        let t1964: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1963;
-        let t1965: S = t1964 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1966: S = -t1949;
-        let t1967: S = if ::mpc_runtime::Scalar::value(t354)
+        let t1940: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1939;
+        let t1941: S = t303 * t1923;
+        let t1942: S = t288 * t1940;
+        let t1943: S = t1941 + t1942;
+        let t1944: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1943;
+        let t1945: S = t1944 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1946: S = -t1929;
+        let t1947: S = if ::mpc_runtime::Scalar::value(t294)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1949
+            t1929
         } else {
-            t1966
+            t1946
         };
-        let t1968: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1967;
-        let t1969: S = t367 * t1949;
-        let t1970: S = t354 * t1968;
+        let t1948: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1947;
+        let t1949: S = t309 * t1929;
+        let t1950: S = t294 * t1948;
+        let t1951: S = t1949 + t1950;
+        let t1952: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1951;
+        let t1953: S = t1952 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1958: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1929;
+        let t1959: S = t1917 + t1958;
+        let t1960: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1945;
+        let t1961: S = t1923 + t1960;
+        let t1962: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1953;
+        let t1963: S = t1929 + t1962;
+        let t1964: S = t755 * t1959;
+        let t1965: S = t323 * t1961;
+        let t1966: S = t320 * t1964;
+        let t1967: S = t1965 + t1966;
+        let t1968: S = t323 * t1959;
+        let t1969: S = t326 * t1961;
+        let t1970: S = t320 * t1968;
         let t1971: S = t1969 + t1970;
-        let t1972: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1971;
-        let t1973: S = t1972 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1974: S = t1885 + t1919;
-        let t1975: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1974;
-        let t1976: S = t1851 + t1975;
-        let t1977: S = t1953 + t1976;
-        let t1978: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1977;
-        let t1979: S = t1823 + t1978;
-        let t1980: S = t1889 + t1923;
-        let t1981: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1980;
-        let t1982: S = t1855 + t1981;
-        let t1983: S = t1957 + t1982;
-        let t1984: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1983;
-        let t1985: S = t1829 + t1984;
-        let t1986: S = t1881 + t1915;
-        let t1987: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1986;
-        let t1988: S = t1847 + t1987;
-        let t1989: S = t1949 + t1988;
-        let t1990: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1989;
-        let t1991: S = t1835 + t1990;
-        let t1992: S = t1897 + t1931;
-        let t1993: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1992;
-        let t1994: S = t1863 + t1993;
-        let t1995: S = t1965 + t1994;
-        let t1996: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1995;
-        let t1997: S = t1841 + t1996;
-        let t1998: S = t1905 + t1939;
-        let t1999: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1998;
-        let t2000: S = t1871 + t1999;
-        let t2001: S = t1973 + t2000;
-        let t2002: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2001;
-        let t2003: S = t1847 + t2002;
-        let t2004: S = t715 * t1991;
-        let t2005: S = t401 * t1997;
-        let t2006: S = t394 * t2004;
-        let t2007: S = t2005 + t2006;
-        let t2008: S = t401 * t1991;
-        let t2009: S = t403 * t1997;
-        let t2010: S = t394 * t2008;
+        let t1972: S = -t1961;
+        let t1973: S = if ::mpc_runtime::Scalar::value(t320)
+            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
+        {
+            t1961
+        } else {
+            t1972
+        };
+        let t1974: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1973;
+        let t1975: S = t331 * t1961;
+        let t1976: S = t320 * t1974;
+        let t1977: S = t1975 + t1976;
+        let t1978: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1977;
+        let t1979: S = t1978 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1980: S = -t1963;
+        let t1981: S = if ::mpc_runtime::Scalar::value(t322)
+            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
+        {
+            t1963
+        } else {
+            t1980
+        };
+        let t1982: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1981;
+        let t1983: S = t337 * t1963;
+        let t1984: S = t322 * t1982;
+        let t1985: S = t1983 + t1984;
+        let t1986: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1985;
+        let t1987: S = t1986 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1992: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1963;
+        let t1993: S = t1917 + t1992;
+        let t1994: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1979;
+        let t1995: S = t1923 + t1994;
+        let t1996: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1987;
+        let t1997: S = t1929 + t1996;
+        let t1998: S = t761 * t1993;
+        let t1999: S = t351 * t1995;
+        let t2000: S = t348 * t1998;
+        let t2001: S = t1999 + t2000;
+        let t2002: S = t351 * t1993;
+        let t2003: S = t354 * t1995;
+        let t2004: S = t348 * t2002;
+        let t2005: S = t2003 + t2004;
+        let t2006: S = -t1995;
+        let t2007: S = if ::mpc_runtime::Scalar::value(t348)
+            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
+        {
+            t1995
+        } else {
+            t2006
+        };
+        let t2008: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2007;
+        let t2009: S = t359 * t1995;
+        let t2010: S = t348 * t2008;
         let t2011: S = t2009 + t2010;
-        let t2012: S = -t1997;
-        let t2013: S = if ::mpc_runtime::Scalar::value(t394)
+        let t2012: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2011;
+        let t2013: S = t2012 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2014: S = -t1997;
+        let t2015: S = if ::mpc_runtime::Scalar::value(t350)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
             t1997
         } else {
-            t2012
+            t2014
         };
-        let t2014: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2013;
-        let t2015: S = t407 * t1997;
-        let t2016: S = t394 * t2014;
-        let t2017: S = t2015 + t2016;
-        let t2018: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2017;
-        let t2019: S = t2018 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2020: S = -t2003;
-        let t2021: S = if ::mpc_runtime::Scalar::value(t400)
+        let t2016: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2015;
+        let t2017: S = t365 * t1997;
+        let t2018: S = t350 * t2016;
+        let t2019: S = t2017 + t2018;
+        let t2020: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2019;
+        let t2021: S = t2020 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2026: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1997;
+        let t2027: S = t1917 + t2026;
+        let t2028: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2013;
+        let t2029: S = t1923 + t2028;
+        let t2030: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2021;
+        let t2031: S = t1929 + t2030;
+        let t2032: S = t767 * t2027;
+        let t2033: S = t379 * t2029;
+        let t2034: S = t376 * t2032;
+        let t2035: S = t2033 + t2034;
+        let t2036: S = t379 * t2027;
+        let t2037: S = t382 * t2029;
+        let t2038: S = t376 * t2036;
+        let t2039: S = t2037 + t2038;
+        let t2040: S = -t2029;
+        let t2041: S = if ::mpc_runtime::Scalar::value(t376)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2003
+            t2029
         } else {
-            t2020
+            t2040
         };
-        let t2022: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2021;
-        let t2023: S = t413 * t2003;
-        let t2024: S = t400 * t2022;
-        let t2025: S = t2023 + t2024;
-        let t2026: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2025;
-        let t2027: S = t2026 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2032: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2003;
-        let t2033: S = t1991 + t2032;
-        let t2034: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2019;
-        let t2035: S = t1997 + t2034;
-        let t2036: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2027;
-        let t2037: S = t2003 + t2036;
-        let t2038: S = t720 * t2033;
-        let t2039: S = t427 * t2035;
-        let t2040: S = t424 * t2038;
-        let t2041: S = t2039 + t2040;
-        let t2042: S = t427 * t2033;
-        let t2043: S = t429 * t2035;
-        let t2044: S = t424 * t2042;
+        let t2042: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2041;
+        let t2043: S = t387 * t2029;
+        let t2044: S = t376 * t2042;
         let t2045: S = t2043 + t2044;
-        let t2046: S = -t2035;
-        let t2047: S = if ::mpc_runtime::Scalar::value(t424)
+        let t2046: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2045;
+        let t2047: S = t2046 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2048: S = -t2031;
+        let t2049: S = if ::mpc_runtime::Scalar::value(t378)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2035
+            t2031
         } else {
-            t2046
+            t2048
         };
-        let t2048: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2047;
-        let t2049: S = t433 * t2035;
-        let t2050: S = t424 * t2048;
-        let t2051: S = t2049 + t2050;
-        let t2052: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2051;
-        let t2053: S = t2052 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2054: S = -t2037;
-        let t2055: S = if ::mpc_runtime::Scalar::value(t426)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2037
-        } else {
-            t2054
-        };
-        let t2056: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2055;
-        let t2057: S = t439 * t2037;
-        let t2058: S = t426 * t2056;
-        let t2059: S = t2057 + t2058;
-        let t2060: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2059;
-        let t2061: S = t2060 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2066: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2037;
-        let t2067: S = t1991 + t2066;
-        let t2068: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2053;
-        let t2069: S = t1997 + t2068;
-        let t2070: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2061;
-        let t2071: S = t2003 + t2070;
-        let t2072: S = t725 * t2067;
-        let t2073: S = t453 * t2069;
-        let t2074: S = t450 * t2072;
-        let t2075: S = t2073 + t2074;
-        let t2076: S = t453 * t2067;
-        let t2077: S = t455 * t2069;
-        let t2078: S = t450 * t2076;
-        let t2079: S = t2077 + t2078;
-        let t2080: S = -t2069;
-        let t2081: S = if ::mpc_runtime::Scalar::value(t450)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2069
-        } else {
-            t2080
-        };
-        let t2082: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2081;
-        let t2083: S = t459 * t2069;
-        let t2084: S = t450 * t2082;
-        let t2085: S = t2083 + t2084;
-        let t2086: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2085;
-        let t2087: S = t2086 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2088: S = -t2071;
-        let t2089: S = if ::mpc_runtime::Scalar::value(t452)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2071
-        } else {
-            t2088
-        };
-        let t2090: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2089;
-        let t2091: S = t465 * t2071;
-        let t2092: S = t452 * t2090;
+        let t2050: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2049;
+        let t2051: S = t393 * t2031;
+        let t2052: S = t378 * t2050;
+        let t2053: S = t2051 + t2052;
+        let t2054: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2053;
+        let t2055: S = t2054 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2056: S = t1967 + t2001;
+        let t2057: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2056;
+        let t2058: S = t1933 + t2057;
+        let t2059: S = t2035 + t2058;
+        let t2060: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2059;
+        let t2061: S = t1905 + t2060;
+        let t2062: S = t1971 + t2005;
+        let t2063: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2062;
+        let t2064: S = t1937 + t2063;
+        let t2065: S = t2039 + t2064;
+        let t2066: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2065;
+        let t2067: S = t1911 + t2066;
+        let t2068: S = t1963 + t1997;
+        let t2069: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2068;
+        let t2070: S = t1929 + t2069;
+        let t2071: S = t2031 + t2070;
+        let t2072: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2071;
+        let t2073: S = t1917 + t2072;
+        let t2074: S = t1979 + t2013;
+        let t2075: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2074;
+        let t2076: S = t1945 + t2075;
+        let t2077: S = t2047 + t2076;
+        let t2078: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2077;
+        let t2079: S = t1923 + t2078;
+        let t2080: S = t1987 + t2021;
+        let t2081: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2080;
+        let t2082: S = t1953 + t2081;
+        let t2083: S = t2055 + t2082;
+        let t2084: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2083;
+        let t2085: S = t1929 + t2084;
+        let t2086: S = t781 * t2073;
+        let t2087: S = t427 * t2079;
+        let t2088: S = t420 * t2086;
+        let t2089: S = t2087 + t2088;
+        let t2090: S = t427 * t2073;
+        let t2091: S = t430 * t2079;
+        let t2092: S = t420 * t2090;
         let t2093: S = t2091 + t2092;
-        let t2094: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2093;
-        let t2095: S = t2094 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2100: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2071;
-        let t2101: S = t1991 + t2100;
-        let t2102: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2087;
-        let t2103: S = t1997 + t2102;
-        let t2104: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2095;
-        let t2105: S = t2003 + t2104;
-        let t2106: S = t730 * t2101;
-        let t2107: S = t479 * t2103;
-        let t2108: S = t476 * t2106;
-        let t2109: S = t2107 + t2108;
-        let t2110: S = t479 * t2101;
-        let t2111: S = t481 * t2103;
-        let t2112: S = t476 * t2110;
-        let t2113: S = t2111 + t2112;
-        let t2114: S = -t2103;
-        let t2115: S = if ::mpc_runtime::Scalar::value(t476)
+        let t2094: S = -t2079;
+        let t2095: S = if ::mpc_runtime::Scalar::value(t420)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2103
+            t2079
         } else {
-            t2114
+            t2094
         };
-        let t2116: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2115;
-        let t2117: S = t485 * t2103;
-        let t2118: S = t476 * t2116;
-        let t2119: S = t2117 + t2118;
-        let t2120: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2119;
-        let t2121: S = t2120 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2122: S = -t2105;
-        let t2123: S = if ::mpc_runtime::Scalar::value(t478)
+        let t2096: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2095;
+        let t2097: S = t435 * t2079;
+        let t2098: S = t420 * t2096;
+        let t2099: S = t2097 + t2098;
+        let t2100: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2099;
+        let t2101: S = t2100 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2102: S = -t2085;
+        let t2103: S = if ::mpc_runtime::Scalar::value(t426)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2105
+            t2085
         } else {
-            t2122
+            t2102
         };
-        let t2124: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2123;
-        let t2125: S = t491 * t2105;
-        let t2126: S = t478 * t2124;
+        let t2104: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2103;
+        let t2105: S = t441 * t2085;
+        let t2106: S = t426 * t2104;
+        let t2107: S = t2105 + t2106;
+        let t2108: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2107;
+        let t2109: S = t2108 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2114: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2085;
+        let t2115: S = t2073 + t2114;
+        let t2116: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2101;
+        let t2117: S = t2079 + t2116;
+        let t2118: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2109;
+        let t2119: S = t2085 + t2118;
+        let t2120: S = t787 * t2115;
+        let t2121: S = t455 * t2117;
+        let t2122: S = t452 * t2120;
+        let t2123: S = t2121 + t2122;
+        let t2124: S = t455 * t2115;
+        let t2125: S = t458 * t2117;
+        let t2126: S = t452 * t2124;
         let t2127: S = t2125 + t2126;
-        let t2128: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2127;
-        let t2129: S = t2128 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2130: S = t2041 + t2075;
-        let t2131: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2130;
-        let t2132: S = t2007 + t2131;
-        let t2133: S = t2109 + t2132;
-        let t2134: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2133;
-        let t2135: S = t1979 + t2134;
-        let t2136: S = t2045 + t2079;
-        let t2137: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2136;
-        let t2138: S = t2011 + t2137;
-        let t2139: S = t2113 + t2138;
-        let t2140: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2139;
-        let t2141: S = t1985 + t2140;
-        let t2142: S = t2037 + t2071;
-        let t2143: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2142;
-        let t2144: S = t2003 + t2143;
-        let t2145: S = t2105 + t2144;
-        let t2146: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2145;
-        let t2147: S = t1991 + t2146;
-        let t2148: S = t2053 + t2087;
-        let t2149: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2148;
-        let t2150: S = t2019 + t2149;
-        let t2151: S = t2121 + t2150;
-        let t2152: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2151;
-        let t2153: S = t1997 + t2152;
-        let t2154: S = t2061 + t2095;
-        let t2155: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2154;
-        let t2156: S = t2027 + t2155;
-        let t2157: S = t2129 + t2156;
-        let t2158: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2157;
-        let t2159: S = t2003 + t2158;
-        let t2160: S = t739 * t2147;
-        let t2161: S = t525 * t2153;
-        let t2162: S = t518 * t2160;
-        let t2163: S = t2161 + t2162;
-        let t2164: S = t525 * t2147;
-        let t2165: S = t527 * t2153;
-        let t2166: S = t518 * t2164;
+        let t2128: S = -t2117;
+        let t2129: S = if ::mpc_runtime::Scalar::value(t452)
+            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
+        {
+            t2117
+        } else {
+            t2128
+        };
+        let t2130: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2129;
+        let t2131: S = t463 * t2117;
+        let t2132: S = t452 * t2130;
+        let t2133: S = t2131 + t2132;
+        let t2134: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2133;
+        let t2135: S = t2134 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2136: S = -t2119;
+        let t2137: S = if ::mpc_runtime::Scalar::value(t454)
+            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
+        {
+            t2119
+        } else {
+            t2136
+        };
+        let t2138: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2137;
+        let t2139: S = t469 * t2119;
+        let t2140: S = t454 * t2138;
+        let t2141: S = t2139 + t2140;
+        let t2142: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2141;
+        let t2143: S = t2142 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2148: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2119;
+        let t2149: S = t2073 + t2148;
+        let t2150: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2135;
+        let t2151: S = t2079 + t2150;
+        let t2152: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2143;
+        let t2153: S = t2085 + t2152;
+        let t2154: S = t793 * t2149;
+        let t2155: S = t483 * t2151;
+        let t2156: S = t480 * t2154;
+        let t2157: S = t2155 + t2156;
+        let t2158: S = t483 * t2149;
+        let t2159: S = t486 * t2151;
+        let t2160: S = t480 * t2158;
+        let t2161: S = t2159 + t2160;
+        let t2162: S = -t2151;
+        let t2163: S = if ::mpc_runtime::Scalar::value(t480)
+            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
+        {
+            t2151
+        } else {
+            t2162
+        };
+        let t2164: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2163;
+        let t2165: S = t491 * t2151;
+        let t2166: S = t480 * t2164;
         let t2167: S = t2165 + t2166;
-        let t2168: S = -t2153;
-        let t2169: S = if ::mpc_runtime::Scalar::value(t518)
+        let t2168: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2167;
+        let t2169: S = t2168 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2170: S = -t2153;
+        let t2171: S = if ::mpc_runtime::Scalar::value(t482)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
             t2153
         } else {
-            t2168
+            t2170
         };
-        let t2170: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2169;
-        let t2171: S = t531 * t2153;
-        let t2172: S = t518 * t2170;
-        let t2173: S = t2171 + t2172;
-        let t2174: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2173;
-        let t2175: S = t2174 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2176: S = -t2159;
-        let t2177: S = if ::mpc_runtime::Scalar::value(t524)
+        let t2172: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2171;
+        let t2173: S = t497 * t2153;
+        let t2174: S = t482 * t2172;
+        let t2175: S = t2173 + t2174;
+        let t2176: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2175;
+        let t2177: S = t2176 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2182: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2153;
+        let t2183: S = t2073 + t2182;
+        let t2184: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2169;
+        let t2185: S = t2079 + t2184;
+        let t2186: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2177;
+        let t2187: S = t2085 + t2186;
+        let t2188: S = t799 * t2183;
+        let t2189: S = t511 * t2185;
+        let t2190: S = t508 * t2188;
+        let t2191: S = t2189 + t2190;
+        let t2192: S = t511 * t2183;
+        let t2193: S = t514 * t2185;
+        let t2194: S = t508 * t2192;
+        let t2195: S = t2193 + t2194;
+        let t2196: S = -t2185;
+        let t2197: S = if ::mpc_runtime::Scalar::value(t508)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2159
+            t2185
         } else {
-            t2176
+            t2196
         };
-        let t2178: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2177;
-        let t2179: S = t537 * t2159;
-        let t2180: S = t524 * t2178;
-        let t2181: S = t2179 + t2180;
-        let t2182: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2181;
-        let t2183: S = t2182 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2188: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2159;
-        let t2189: S = t2147 + t2188;
-        let t2190: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2175;
-        let t2191: S = t2153 + t2190;
-        let t2192: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2183;
-        let t2193: S = t2159 + t2192;
-        let t2194: S = t744 * t2189;
-        let t2195: S = t551 * t2191;
-        let t2196: S = t548 * t2194;
-        let t2197: S = t2195 + t2196;
-        let t2198: S = t551 * t2189;
-        let t2199: S = t553 * t2191;
-        let t2200: S = t548 * t2198;
+        let t2198: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2197;
+        let t2199: S = t519 * t2185;
+        let t2200: S = t508 * t2198;
         let t2201: S = t2199 + t2200;
-        let t2202: S = -t2191;
-        let t2203: S = if ::mpc_runtime::Scalar::value(t548)
+        let t2202: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2201;
+        let t2203: S = t2202 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2204: S = -t2187;
+        let t2205: S = if ::mpc_runtime::Scalar::value(t510)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2191
+            t2187
         } else {
-            t2202
+            t2204
         };
-        let t2204: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2203;
-        let t2205: S = t557 * t2191;
-        let t2206: S = t548 * t2204;
-        let t2207: S = t2205 + t2206;
-        let t2208: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2207;
-        let t2209: S = t2208 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2210: S = -t2193;
-        let t2211: S = if ::mpc_runtime::Scalar::value(t550)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2193
-        } else {
-            t2210
-        };
-        let t2212: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2211;
-        let t2213: S = t563 * t2193;
-        let t2214: S = t550 * t2212;
-        let t2215: S = t2213 + t2214;
-        let t2216: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2215;
-        let t2217: S = t2216 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2222: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2193;
-        let t2223: S = t2147 + t2222;
-        let t2224: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2209;
-        let t2225: S = t2153 + t2224;
-        let t2226: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2217;
-        let t2227: S = t2159 + t2226;
-        let t2228: S = t749 * t2223;
-        let t2229: S = t577 * t2225;
-        let t2230: S = t574 * t2228;
-        let t2231: S = t2229 + t2230;
-        let t2232: S = t577 * t2223;
-        let t2233: S = t579 * t2225;
-        let t2234: S = t574 * t2232;
-        let t2235: S = t2233 + t2234;
-        let t2236: S = -t2225;
-        let t2237: S = if ::mpc_runtime::Scalar::value(t574)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2225
-        } else {
-            t2236
-        };
-        let t2238: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2237;
-        let t2239: S = t583 * t2225;
-        let t2240: S = t574 * t2238;
-        let t2241: S = t2239 + t2240;
-        let t2242: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2241;
-        let t2243: S = t2242 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2244: S = -t2227;
-        let t2245: S = if ::mpc_runtime::Scalar::value(t576)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2227
-        } else {
-            t2244
-        };
-        let t2246: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2245;
-        let t2247: S = t589 * t2227;
-        let t2248: S = t576 * t2246;
+        let t2206: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2205;
+        let t2207: S = t525 * t2187;
+        let t2208: S = t510 * t2206;
+        let t2209: S = t2207 + t2208;
+        let t2210: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2209;
+        let t2211: S = t2210 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2212: S = t2123 + t2157;
+        let t2213: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2212;
+        let t2214: S = t2089 + t2213;
+        let t2215: S = t2191 + t2214;
+        let t2216: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2215;
+        let t2217: S = t2061 + t2216;
+        let t2218: S = t2127 + t2161;
+        let t2219: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2218;
+        let t2220: S = t2093 + t2219;
+        let t2221: S = t2195 + t2220;
+        let t2222: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2221;
+        let t2223: S = t2067 + t2222;
+        let t2224: S = t2119 + t2153;
+        let t2225: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2224;
+        let t2226: S = t2085 + t2225;
+        let t2227: S = t2187 + t2226;
+        let t2228: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2227;
+        let t2229: S = t2073 + t2228;
+        let t2230: S = t2135 + t2169;
+        let t2231: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2230;
+        let t2232: S = t2101 + t2231;
+        let t2233: S = t2203 + t2232;
+        let t2234: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2233;
+        let t2235: S = t2079 + t2234;
+        let t2236: S = t2143 + t2177;
+        let t2237: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2236;
+        let t2238: S = t2109 + t2237;
+        let t2239: S = t2211 + t2238;
+        let t2240: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2239;
+        let t2241: S = t2085 + t2240;
+        let t2242: S = t813 * t2229;
+        let t2243: S = t559 * t2235;
+        let t2244: S = t552 * t2242;
+        let t2245: S = t2243 + t2244;
+        let t2246: S = t559 * t2229;
+        let t2247: S = t562 * t2235;
+        let t2248: S = t552 * t2246;
         let t2249: S = t2247 + t2248;
-        let t2250: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2249;
-        let t2251: S = t2250 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2256: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2227;
-        let t2257: S = t2147 + t2256;
-        let t2258: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2243;
-        let t2259: S = t2153 + t2258;
-        let t2260: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2251;
-        let t2261: S = t2159 + t2260;
-        let t2262: S = t754 * t2257;
-        let t2263: S = t603 * t2259;
-        let t2264: S = t600 * t2262;
-        let t2265: S = t2263 + t2264;
-        let t2266: S = t603 * t2257;
-        let t2267: S = t605 * t2259;
-        let t2268: S = t600 * t2266;
-        let t2269: S = t2267 + t2268;
-        let t2270: S = -t2259;
-        let t2271: S = if ::mpc_runtime::Scalar::value(t600)
+        let t2250: S = -t2235;
+        let t2251: S = if ::mpc_runtime::Scalar::value(t552)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2259
+            t2235
         } else {
-            t2270
+            t2250
         };
-        let t2272: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2271;
-        let t2273: S = t609 * t2259;
-        let t2274: S = t600 * t2272;
-        let t2275: S = t2273 + t2274;
-        let t2276: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2275;
-        let t2277: S = t2276 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2278: S = -t2261;
-        let t2279: S = if ::mpc_runtime::Scalar::value(t602)
+        let t2252: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2251;
+        let t2253: S = t567 * t2235;
+        let t2254: S = t552 * t2252;
+        let t2255: S = t2253 + t2254;
+        let t2256: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2255;
+        let t2257: S = t2256 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2258: S = -t2241;
+        let t2259: S = if ::mpc_runtime::Scalar::value(t558)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2261
+            t2241
         } else {
-            t2278
+            t2258
         };
-        let t2280: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2279;
-        let t2281: S = t615 * t2261;
-        let t2282: S = t602 * t2280;
+        let t2260: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2259;
+        let t2261: S = t573 * t2241;
+        let t2262: S = t558 * t2260;
+        let t2263: S = t2261 + t2262;
+        let t2264: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2263;
+        let t2265: S = t2264 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2270: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2241;
+        let t2271: S = t2229 + t2270;
+        let t2272: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2257;
+        let t2273: S = t2235 + t2272;
+        let t2274: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2265;
+        let t2275: S = t2241 + t2274;
+        let t2276: S = t819 * t2271;
+        let t2277: S = t587 * t2273;
+        let t2278: S = t584 * t2276;
+        let t2279: S = t2277 + t2278;
+        let t2280: S = t587 * t2271;
+        let t2281: S = t590 * t2273;
+        let t2282: S = t584 * t2280;
         let t2283: S = t2281 + t2282;
-        let t2284: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2283;
-        let t2285: S = t2284 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2286: S = t2197 + t2231;
-        let t2287: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2286;
-        let t2288: S = t2163 + t2287;
-        let t2289: S = t2265 + t2288;
-        let t2290: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2289;
-        let t2291: S = t2135 + t2290;
-        let t2292: S = t2201 + t2235;
-        let t2293: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2292;
-        let t2294: S = t2167 + t2293;
-        let t2295: S = t2269 + t2294;
-        let t2296: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2295;
-        let t2297: S = t2141 + t2296;
-        let t2298: S = t2193 + t2227;
-        let t2299: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2298;
-        let t2300: S = t2159 + t2299;
-        let t2301: S = t2261 + t2300;
-        let t2302: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2301;
-        let t2303: S = t2147 + t2302;
-        let t2304: S = t2209 + t2243;
-        let t2305: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2304;
-        let t2306: S = t2175 + t2305;
-        let t2307: S = t2277 + t2306;
-        let t2308: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2307;
-        let t2309: S = t2153 + t2308;
-        let t2310: S = t2217 + t2251;
-        let t2311: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2310;
-        let t2312: S = t2183 + t2311;
-        let t2313: S = t2285 + t2312;
-        let t2314: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2313;
-        let t2315: S = t2159 + t2314;
-        let t2317: S = if ::mpc_runtime::Scalar::value(t51)
+        let t2284: S = -t2273;
+        let t2285: S = if ::mpc_runtime::Scalar::value(t584)
+            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
+        {
+            t2273
+        } else {
+            t2284
+        };
+        let t2286: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2285;
+        let t2287: S = t595 * t2273;
+        let t2288: S = t584 * t2286;
+        let t2289: S = t2287 + t2288;
+        let t2290: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2289;
+        let t2291: S = t2290 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2292: S = -t2275;
+        let t2293: S = if ::mpc_runtime::Scalar::value(t586)
+            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
+        {
+            t2275
+        } else {
+            t2292
+        };
+        let t2294: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2293;
+        let t2295: S = t601 * t2275;
+        let t2296: S = t586 * t2294;
+        let t2297: S = t2295 + t2296;
+        let t2298: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2297;
+        let t2299: S = t2298 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2304: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2275;
+        let t2305: S = t2229 + t2304;
+        let t2306: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2291;
+        let t2307: S = t2235 + t2306;
+        let t2308: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2299;
+        let t2309: S = t2241 + t2308;
+        let t2310: S = t825 * t2305;
+        let t2311: S = t615 * t2307;
+        let t2312: S = t612 * t2310;
+        let t2313: S = t2311 + t2312;
+        let t2314: S = t615 * t2305;
+        let t2315: S = t618 * t2307;
+        let t2316: S = t612 * t2314;
+        let t2317: S = t2315 + t2316;
+        let t2318: S = -t2307;
+        let t2319: S = if ::mpc_runtime::Scalar::value(t612)
+            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
+        {
+            t2307
+        } else {
+            t2318
+        };
+        let t2320: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2319;
+        let t2321: S = t623 * t2307;
+        let t2322: S = t612 * t2320;
+        let t2323: S = t2321 + t2322;
+        let t2324: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2323;
+        let t2325: S = t2324 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2326: S = -t2309;
+        let t2327: S = if ::mpc_runtime::Scalar::value(t614)
+            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
+        {
+            t2309
+        } else {
+            t2326
+        };
+        let t2328: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2327;
+        let t2329: S = t629 * t2309;
+        let t2330: S = t614 * t2328;
+        let t2331: S = t2329 + t2330;
+        let t2332: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2331;
+        let t2333: S = t2332 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2338: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2309;
+        let t2339: S = t2229 + t2338;
+        let t2340: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2325;
+        let t2341: S = t2235 + t2340;
+        let t2342: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2333;
+        let t2343: S = t2241 + t2342;
+        let t2344: S = t831 * t2339;
+        let t2345: S = t643 * t2341;
+        let t2346: S = t640 * t2344;
+        let t2347: S = t2345 + t2346;
+        let t2348: S = t643 * t2339;
+        let t2349: S = t646 * t2341;
+        let t2350: S = t640 * t2348;
+        let t2351: S = t2349 + t2350;
+        let t2352: S = -t2341;
+        let t2353: S = if ::mpc_runtime::Scalar::value(t640)
+            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
+        {
+            t2341
+        } else {
+            t2352
+        };
+        let t2354: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2353;
+        let t2355: S = t651 * t2341;
+        let t2356: S = t640 * t2354;
+        let t2357: S = t2355 + t2356;
+        let t2358: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2357;
+        let t2359: S = t2358 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2360: S = -t2343;
+        let t2361: S = if ::mpc_runtime::Scalar::value(t642)
+            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
+        {
+            t2343
+        } else {
+            t2360
+        };
+        let t2362: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2361;
+        let t2363: S = t657 * t2343;
+        let t2364: S = t642 * t2362;
+        let t2365: S = t2363 + t2364;
+        let t2366: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2365;
+        let t2367: S = t2366 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2368: S = t2279 + t2313;
+        let t2369: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2368;
+        let t2370: S = t2245 + t2369;
+        let t2371: S = t2347 + t2370;
+        let t2372: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2371;
+        let t2373: S = t2217 + t2372;
+        let t2374: S = t2283 + t2317;
+        let t2375: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2374;
+        let t2376: S = t2249 + t2375;
+        let t2377: S = t2351 + t2376;
+        let t2378: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2377;
+        let t2379: S = t2223 + t2378;
+        let t2380: S = t2275 + t2309;
+        let t2381: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2380;
+        let t2382: S = t2241 + t2381;
+        let t2383: S = t2343 + t2382;
+        let t2384: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2383;
+        let t2385: S = t2229 + t2384;
+        let t2386: S = t2291 + t2325;
+        let t2387: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2386;
+        let t2388: S = t2257 + t2387;
+        let t2389: S = t2359 + t2388;
+        let t2390: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2389;
+        let t2391: S = t2235 + t2390;
+        let t2392: S = t2299 + t2333;
+        let t2393: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2392;
+        let t2394: S = t2265 + t2393;
+        let t2395: S = t2367 + t2394;
+        let t2396: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2395;
+        let t2397: S = t2241 + t2396;
+        let t2399: S = if ::mpc_runtime::Scalar::value(t55)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
             <S as ::mpc_runtime::Scalar>::constant(0.23809523809523814)
         } else {
             <S as ::mpc_runtime::Scalar>::constant(-0.23809523809523814)
         };
-        let t2318: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2317;
-        let t2319: S = t64 * <S as ::mpc_runtime::Scalar>::constant(0.23809523809523814);
-        let t2320: S = t51 * t2318;
-        let t2321: S = t2319 + t2320;
-        let t2322: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2321;
-        let t2323: S = t2322 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2325: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2323;
-        let t2326: S = t657
+        let t2400: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2399;
+        let t2401: S = t70 * <S as ::mpc_runtime::Scalar>::constant(0.23809523809523814);
+        let t2402: S = t55 * t2400;
+        let t2403: S = t2401 + t2402;
+        let t2404: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2403;
+        let t2405: S = t2404 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2407: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2405;
+        let t2408: S = t701
             * <S as ::mpc_runtime::Scalar>::constant(0.0011904761904761908);
-        let t2327: S = t75 * t2326;
-        let t2328: S = t1618 + t2327;
-        let t2329: S = t78
+        let t2409: S = t81 * t2408;
+        let t2410: S = t1700 + t2409;
+        let t2411: S = t84
             * <S as ::mpc_runtime::Scalar>::constant(0.0011904761904761908);
-        let t2330: S = t75 * t2329;
-        let t2331: S = t1622 + t2330;
-        let t2332: S = -t2325;
-        let t2333: S = if ::mpc_runtime::Scalar::value(t77)
+        let t2412: S = t81 * t2411;
+        let t2413: S = t1704 + t2412;
+        let t2414: S = -t2407;
+        let t2415: S = if ::mpc_runtime::Scalar::value(t83)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2325
+            t2407
         } else {
-            t2332
+            t2414
         };
-        let t2334: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2333;
-        let t2335: S = t90 * t2325;
-        let t2336: S = t77 * t2334;
-        let t2337: S = t2335 + t2336;
-        let t2338: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2337;
-        let t2339: S = t2338 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2342: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2325;
-        let t2343: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2339;
-        let t2344: S = t660 * t2342;
-        let t2345: S = t102 * t2344;
-        let t2346: S = t1647 + t2345;
-        let t2347: S = t105 * t2342;
-        let t2348: S = t102 * t2347;
-        let t2349: S = t1651 + t2348;
-        let t2350: S = -t2343;
-        let t2351: S = if ::mpc_runtime::Scalar::value(t104)
+        let t2416: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2415;
+        let t2417: S = t98 * t2407;
+        let t2418: S = t83 * t2416;
+        let t2419: S = t2417 + t2418;
+        let t2420: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2419;
+        let t2421: S = t2420 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2424: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2407;
+        let t2425: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2421;
+        let t2426: S = t705 * t2424;
+        let t2427: S = t110 * t2426;
+        let t2428: S = t1729 + t2427;
+        let t2429: S = t113 * t2424;
+        let t2430: S = t110 * t2429;
+        let t2431: S = t1733 + t2430;
+        let t2432: S = -t2425;
+        let t2433: S = if ::mpc_runtime::Scalar::value(t112)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2343
-        } else {
-            t2350
-        };
-        let t2352: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2351;
-        let t2353: S = t117 * t2343;
-        let t2354: S = t104 * t2352;
-        let t2355: S = t2353 + t2354;
-        let t2356: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2355;
-        let t2357: S = t2356 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2358: S = t1594 + t2328;
-        let t2359: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2358;
-        let t2360: S = t2346 + t2359;
-        let t2361: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2360;
-        let t2362: S = t1595 + t2331;
-        let t2363: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2362;
-        let t2364: S = t2349 + t2363;
-        let t2365: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2364;
-        let t2366: S = <S as ::mpc_runtime::Scalar>::constant(0.23809523809523814)
-            + t2325;
-        let t2367: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2366;
-        let t2368: S = t2343 + t2367;
-        let t2369: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2368;
-        let t2370: S = t2323 + t2339;
-        let t2371: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2370;
-        let t2372: S = <S as ::mpc_runtime::Scalar>::constant(47.61904761904763) + t2371;
-        let t2373: S = t2357 + t2372;
-        let t2374: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2373;
-        let t2375: S = t667 * t2369;
-        let t2376: S = t146 * t2375;
-        let t2377: S = t1693 + t2376;
-        let t2378: S = t153 * t2369;
-        let t2379: S = t146 * t2378;
-        let t2380: S = t1697 + t2379;
-        let t2381: S = -t2374;
-        let t2382: S = if ::mpc_runtime::Scalar::value(t152)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2374
-        } else {
-            t2381
-        };
-        let t2383: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2382;
-        let t2384: S = t165 * t2374;
-        let t2385: S = t152 * t2383;
-        let t2386: S = t2384 + t2385;
-        let t2387: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2386;
-        let t2388: S = t2387 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2393: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2374;
-        let t2394: S = t2369 + t2393;
-        let t2395: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2388;
-        let t2396: S = t2374 + t2395;
-        let t2397: S = t672 * t2394;
-        let t2398: S = t176 * t2397;
-        let t2399: S = t1727 + t2398;
-        let t2400: S = t179 * t2394;
-        let t2401: S = t176 * t2400;
-        let t2402: S = t1731 + t2401;
-        let t2403: S = -t2396;
-        let t2404: S = if ::mpc_runtime::Scalar::value(t178)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2396
-        } else {
-            t2403
-        };
-        let t2405: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2404;
-        let t2406: S = t191 * t2396;
-        let t2407: S = t178 * t2405;
-        let t2408: S = t2406 + t2407;
-        let t2409: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2408;
-        let t2410: S = t2409 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2415: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2396;
-        let t2416: S = t2369 + t2415;
-        let t2417: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2410;
-        let t2418: S = t2374 + t2417;
-        let t2419: S = t677 * t2416;
-        let t2420: S = t202 * t2419;
-        let t2421: S = t1761 + t2420;
-        let t2422: S = t205 * t2416;
-        let t2423: S = t202 * t2422;
-        let t2424: S = t1765 + t2423;
-        let t2425: S = -t2418;
-        let t2426: S = if ::mpc_runtime::Scalar::value(t204)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2418
-        } else {
             t2425
+        } else {
+            t2432
         };
-        let t2427: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2426;
-        let t2428: S = t217 * t2418;
-        let t2429: S = t204 * t2427;
-        let t2430: S = t2428 + t2429;
-        let t2431: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2430;
-        let t2432: S = t2431 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2437: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2418;
-        let t2438: S = t2369 + t2437;
-        let t2439: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2432;
-        let t2440: S = t2374 + t2439;
-        let t2441: S = t682 * t2438;
-        let t2442: S = t228 * t2441;
-        let t2443: S = t1795 + t2442;
-        let t2444: S = t231 * t2438;
-        let t2445: S = t228 * t2444;
-        let t2446: S = t1799 + t2445;
-        let t2447: S = -t2440;
-        let t2448: S = if ::mpc_runtime::Scalar::value(t230)
+        let t2434: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2433;
+        let t2435: S = t127 * t2425;
+        let t2436: S = t112 * t2434;
+        let t2437: S = t2435 + t2436;
+        let t2438: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2437;
+        let t2439: S = t2438 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2440: S = t1676 + t2410;
+        let t2441: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2440;
+        let t2442: S = t2428 + t2441;
+        let t2443: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2442;
+        let t2444: S = t1677 + t2413;
+        let t2445: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2444;
+        let t2446: S = t2431 + t2445;
+        let t2447: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2446;
+        let t2448: S = <S as ::mpc_runtime::Scalar>::constant(0.23809523809523814)
+            + t2407;
+        let t2449: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2448;
+        let t2450: S = t2425 + t2449;
+        let t2451: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2450;
+        let t2452: S = t2405 + t2421;
+        let t2453: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2452;
+        let t2454: S = <S as ::mpc_runtime::Scalar>::constant(47.61904761904763) + t2453;
+        let t2455: S = t2439 + t2454;
+        let t2456: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2455;
+        let t2457: S = t717 * t2451;
+        let t2458: S = t156 * t2457;
+        let t2459: S = t1775 + t2458;
+        let t2460: S = t163 * t2451;
+        let t2461: S = t156 * t2460;
+        let t2462: S = t1779 + t2461;
+        let t2463: S = -t2456;
+        let t2464: S = if ::mpc_runtime::Scalar::value(t162)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2440
+            t2456
         } else {
-            t2447
+            t2463
         };
-        let t2449: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2448;
-        let t2450: S = t243 * t2440;
-        let t2451: S = t230 * t2449;
-        let t2452: S = t2450 + t2451;
-        let t2453: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2452;
-        let t2454: S = t2453 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2455: S = t2399 + t2421;
-        let t2456: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2455;
-        let t2457: S = t2377 + t2456;
-        let t2458: S = t2443 + t2457;
-        let t2459: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2458;
-        let t2460: S = t2361 + t2459;
-        let t2461: S = t2402 + t2424;
-        let t2462: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2461;
-        let t2463: S = t2380 + t2462;
-        let t2464: S = t2446 + t2463;
-        let t2465: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2464;
-        let t2466: S = t2365 + t2465;
-        let t2467: S = t2396 + t2418;
-        let t2468: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2467;
-        let t2469: S = t2374 + t2468;
-        let t2470: S = t2440 + t2469;
-        let t2471: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2470;
-        let t2472: S = t2369 + t2471;
-        let t2473: S = t2410 + t2432;
-        let t2474: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2473;
-        let t2475: S = t2388 + t2474;
-        let t2476: S = t2454 + t2475;
-        let t2477: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2476;
-        let t2478: S = t2374 + t2477;
-        let t2479: S = t691 * t2472;
-        let t2480: S = t270 * t2479;
-        let t2481: S = t1849 + t2480;
-        let t2482: S = t277 * t2472;
-        let t2483: S = t270 * t2482;
-        let t2484: S = t1853 + t2483;
+        let t2465: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2464;
+        let t2466: S = t177 * t2456;
+        let t2467: S = t162 * t2465;
+        let t2468: S = t2466 + t2467;
+        let t2469: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2468;
+        let t2470: S = t2469 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2475: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2456;
+        let t2476: S = t2451 + t2475;
+        let t2477: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2470;
+        let t2478: S = t2456 + t2477;
+        let t2479: S = t723 * t2476;
+        let t2480: S = t188 * t2479;
+        let t2481: S = t1809 + t2480;
+        let t2482: S = t191 * t2476;
+        let t2483: S = t188 * t2482;
+        let t2484: S = t1813 + t2483;
         let t2485: S = -t2478;
-        let t2486: S = if ::mpc_runtime::Scalar::value(t276)
+        let t2486: S = if ::mpc_runtime::Scalar::value(t190)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
             t2478
@@ -3684,23 +3714,23 @@ impl AsrTrackerRti {
             t2485
         };
         let t2487: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2486;
-        let t2488: S = t289 * t2478;
-        let t2489: S = t276 * t2487;
+        let t2488: S = t205 * t2478;
+        let t2489: S = t190 * t2487;
         let t2490: S = t2488 + t2489;
         let t2491: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2490;
         let t2492: S = t2491 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
         let t2497: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2478;
-        let t2498: S = t2472 + t2497;
+        let t2498: S = t2451 + t2497;
         let t2499: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2492;
-        let t2500: S = t2478 + t2499;
-        let t2501: S = t696 * t2498;
-        let t2502: S = t300 * t2501;
-        let t2503: S = t1883 + t2502;
-        let t2504: S = t303 * t2498;
-        let t2505: S = t300 * t2504;
-        let t2506: S = t1887 + t2505;
+        let t2500: S = t2456 + t2499;
+        let t2501: S = t729 * t2498;
+        let t2502: S = t216 * t2501;
+        let t2503: S = t1843 + t2502;
+        let t2504: S = t219 * t2498;
+        let t2505: S = t216 * t2504;
+        let t2506: S = t1847 + t2505;
         let t2507: S = -t2500;
-        let t2508: S = if ::mpc_runtime::Scalar::value(t302)
+        let t2508: S = if ::mpc_runtime::Scalar::value(t218)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
             t2500
@@ -3708,23 +3738,23 @@ impl AsrTrackerRti {
             t2507
         };
         let t2509: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2508;
-        let t2510: S = t315 * t2500;
-        let t2511: S = t302 * t2509;
+        let t2510: S = t233 * t2500;
+        let t2511: S = t218 * t2509;
         let t2512: S = t2510 + t2511;
         let t2513: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2512;
         let t2514: S = t2513 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2519: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2500;
-        let t2520: S = t2472 + t2519;
-        let t2521: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2514;
-        let t2522: S = t2478 + t2521;
-        let t2523: S = t701 * t2520;
-        let t2524: S = t326 * t2523;
-        let t2525: S = t1917 + t2524;
-        let t2526: S = t329 * t2520;
-        let t2527: S = t326 * t2526;
-        let t2528: S = t1921 + t2527;
+        let t2519: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2500;
+        let t2520: S = t2451 + t2519;
+        let t2521: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2514;
+        let t2522: S = t2456 + t2521;
+        let t2523: S = t735 * t2520;
+        let t2524: S = t244 * t2523;
+        let t2525: S = t1877 + t2524;
+        let t2526: S = t247 * t2520;
+        let t2527: S = t244 * t2526;
+        let t2528: S = t1881 + t2527;
         let t2529: S = -t2522;
-        let t2530: S = if ::mpc_runtime::Scalar::value(t328)
+        let t2530: S = if ::mpc_runtime::Scalar::value(t246)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
             t2522
@@ -3732,71 +3762,71 @@ impl AsrTrackerRti {
             t2529
         };
         let t2531: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2530;
-        let t2532: S = t341 * t2522;
-        let t2533: S = t328 * t2531;
+        let t2532: S = t261 * t2522;
+        let t2533: S = t246 * t2531;
         let t2534: S = t2532 + t2533;
         let t2535: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2534;
         let t2536: S = t2535 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2541: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2522;
-        let t2542: S = t2472 + t2541;
-        let t2543: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2536;
-        let t2544: S = t2478 + t2543;
-        let t2545: S = t706 * t2542;
-        let t2546: S = t352 * t2545;
-        let t2547: S = t1951 + t2546;
-        let t2548: S = t355 * t2542;
-        let t2549: S = t352 * t2548;
-        let t2550: S = t1955 + t2549;
-        let t2551: S = -t2544;
-        let t2552: S = if ::mpc_runtime::Scalar::value(t354)
+        let t2537: S = t2481 + t2503;
+        let t2538: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2537;
+        let t2539: S = t2459 + t2538;
+        let t2540: S = t2525 + t2539;
+        let t2541: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2540;
+        let t2542: S = t2443 + t2541;
+        let t2543: S = t2484 + t2506;
+        let t2544: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2543;
+        let t2545: S = t2462 + t2544;
+        let t2546: S = t2528 + t2545;
+        let t2547: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2546;
+        let t2548: S = t2447 + t2547;
+        let t2549: S = t2478 + t2500;
+        let t2550: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2549;
+        let t2551: S = t2456 + t2550;
+        let t2552: S = t2522 + t2551;
+        let t2553: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2552;
+        let t2554: S = t2451 + t2553;
+        let t2555: S = t2492 + t2514;
+        let t2556: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2555;
+        let t2557: S = t2470 + t2556;
+        let t2558: S = t2536 + t2557;
+        let t2559: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2558;
+        let t2560: S = t2456 + t2559;
+        let t2561: S = t749 * t2554;
+        let t2562: S = t288 * t2561;
+        let t2563: S = t1931 + t2562;
+        let t2564: S = t295 * t2554;
+        let t2565: S = t288 * t2564;
+        let t2566: S = t1935 + t2565;
+        let t2567: S = -t2560;
+        let t2568: S = if ::mpc_runtime::Scalar::value(t294)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2544
+            t2560
         } else {
-            t2551
+            t2567
         };
-        let t2553: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2552;
-        let t2554: S = t367 * t2544;
-        let t2555: S = t354 * t2553;
-        let t2556: S = t2554 + t2555;
-        let t2557: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2556;
-        let t2558: S = t2557 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2559: S = t2503 + t2525;
-        let t2560: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2559;
-        let t2561: S = t2481 + t2560;
-        let t2562: S = t2547 + t2561;
-        let t2563: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2562;
-        let t2564: S = t2460 + t2563;
-        let t2565: S = t2506 + t2528;
-        let t2566: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2565;
-        let t2567: S = t2484 + t2566;
-        let t2568: S = t2550 + t2567;
-        let t2569: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2568;
-        let t2570: S = t2466 + t2569;
-        let t2571: S = t2500 + t2522;
-        let t2572: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2571;
-        let t2573: S = t2478 + t2572;
-        let t2574: S = t2544 + t2573;
-        let t2575: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2574;
-        let t2576: S = t2472 + t2575;
-        let t2577: S = t2514 + t2536;
-        let t2578: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2577;
-        let t2579: S = t2492 + t2578;
-        let t2580: S = t2558 + t2579;
-        let t2581: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2580;
-        let t2582: S = t2478 + t2581;
-        let t2583: S = t715 * t2576;
-        let t2584: S = t394 * t2583;
-        let t2585: S = t2005 + t2584;
-        let t2586: S = t401 * t2576;
-        let t2587: S = t394 * t2586;
-        let t2588: S = t2009 + t2587;
+        let t2569: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2568;
+        let t2570: S = t309 * t2560;
+        let t2571: S = t294 * t2569;
+        let t2572: S = t2570 + t2571;
+        let t2573: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2572;
+        let t2574: S = t2573 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2579: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2560;
+        let t2580: S = t2554 + t2579;
+        let t2581: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2574;
+        let t2582: S = t2560 + t2581;
+        let t2583: S = t755 * t2580;
+        let t2584: S = t320 * t2583;
+        let t2585: S = t1965 + t2584;
+        let t2586: S = t323 * t2580;
+        let t2587: S = t320 * t2586;
+        let t2588: S = t1969 + t2587;
         let t2589: S = -t2582;
-        let t2590: S = if ::mpc_runtime::Scalar::value(t400)
+        let t2590: S = if ::mpc_runtime::Scalar::value(t322)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
             t2582
@@ -3804,23 +3834,23 @@ impl AsrTrackerRti {
             t2589
         };
         let t2591: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2590;
-        let t2592: S = t413 * t2582;
-        let t2593: S = t400 * t2591;
+        let t2592: S = t337 * t2582;
+        let t2593: S = t322 * t2591;
         let t2594: S = t2592 + t2593;
         let t2595: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2594;
         let t2596: S = t2595 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
         let t2601: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2582;
-        let t2602: S = t2576 + t2601;
+        let t2602: S = t2554 + t2601;
         let t2603: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2596;
-        let t2604: S = t2582 + t2603;
-        let t2605: S = t720 * t2602;
-        let t2606: S = t424 * t2605;
-        let t2607: S = t2039 + t2606;
-        let t2608: S = t427 * t2602;
-        let t2609: S = t424 * t2608;
-        let t2610: S = t2043 + t2609;
+        let t2604: S = t2560 + t2603;
+        let t2605: S = t761 * t2602;
+        let t2606: S = t348 * t2605;
+        let t2607: S = t1999 + t2606;
+        let t2608: S = t351 * t2602;
+        let t2609: S = t348 * t2608;
+        let t2610: S = t2003 + t2609;
         let t2611: S = -t2604;
-        let t2612: S = if ::mpc_runtime::Scalar::value(t426)
+        let t2612: S = if ::mpc_runtime::Scalar::value(t350)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
             t2604
@@ -3828,23 +3858,23 @@ impl AsrTrackerRti {
             t2611
         };
         let t2613: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2612;
-        let t2614: S = t439 * t2604;
-        let t2615: S = t426 * t2613;
+        let t2614: S = t365 * t2604;
+        let t2615: S = t350 * t2613;
         let t2616: S = t2614 + t2615;
         let t2617: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2616;
         let t2618: S = t2617 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2623: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2604;
-        let t2624: S = t2576 + t2623;
-        let t2625: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2618;
-        let t2626: S = t2582 + t2625;
-        let t2627: S = t725 * t2624;
-        let t2628: S = t450 * t2627;
-        let t2629: S = t2073 + t2628;
-        let t2630: S = t453 * t2624;
-        let t2631: S = t450 * t2630;
-        let t2632: S = t2077 + t2631;
+        let t2623: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2604;
+        let t2624: S = t2554 + t2623;
+        let t2625: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2618;
+        let t2626: S = t2560 + t2625;
+        let t2627: S = t767 * t2624;
+        let t2628: S = t376 * t2627;
+        let t2629: S = t2033 + t2628;
+        let t2630: S = t379 * t2624;
+        let t2631: S = t376 * t2630;
+        let t2632: S = t2037 + t2631;
         let t2633: S = -t2626;
-        let t2634: S = if ::mpc_runtime::Scalar::value(t452)
+        let t2634: S = if ::mpc_runtime::Scalar::value(t378)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
             t2626
@@ -3852,71 +3882,71 @@ impl AsrTrackerRti {
             t2633
         };
         let t2635: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2634;
-        let t2636: S = t465 * t2626;
-        let t2637: S = t452 * t2635;
+        let t2636: S = t393 * t2626;
+        let t2637: S = t378 * t2635;
         let t2638: S = t2636 + t2637;
         let t2639: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2638;
         let t2640: S = t2639 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2645: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2626;
-        let t2646: S = t2576 + t2645;
-        let t2647: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2640;
-        let t2648: S = t2582 + t2647;
-        let t2649: S = t730 * t2646;
-        let t2650: S = t476 * t2649;
-        let t2651: S = t2107 + t2650;
-        let t2652: S = t479 * t2646;
-        let t2653: S = t476 * t2652;
-        let t2654: S = t2111 + t2653;
-        let t2655: S = -t2648;
-        let t2656: S = if ::mpc_runtime::Scalar::value(t478)
+        let t2641: S = t2585 + t2607;
+        let t2642: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2641;
+        let t2643: S = t2563 + t2642;
+        let t2644: S = t2629 + t2643;
+        let t2645: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2644;
+        let t2646: S = t2542 + t2645;
+        let t2647: S = t2588 + t2610;
+        let t2648: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2647;
+        let t2649: S = t2566 + t2648;
+        let t2650: S = t2632 + t2649;
+        let t2651: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2650;
+        let t2652: S = t2548 + t2651;
+        let t2653: S = t2582 + t2604;
+        let t2654: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2653;
+        let t2655: S = t2560 + t2654;
+        let t2656: S = t2626 + t2655;
+        let t2657: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2656;
+        let t2658: S = t2554 + t2657;
+        let t2659: S = t2596 + t2618;
+        let t2660: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2659;
+        let t2661: S = t2574 + t2660;
+        let t2662: S = t2640 + t2661;
+        let t2663: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2662;
+        let t2664: S = t2560 + t2663;
+        let t2665: S = t781 * t2658;
+        let t2666: S = t420 * t2665;
+        let t2667: S = t2087 + t2666;
+        let t2668: S = t427 * t2658;
+        let t2669: S = t420 * t2668;
+        let t2670: S = t2091 + t2669;
+        let t2671: S = -t2664;
+        let t2672: S = if ::mpc_runtime::Scalar::value(t426)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2648
+            t2664
         } else {
-            t2655
+            t2671
         };
-        let t2657: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2656;
-        let t2658: S = t491 * t2648;
-        let t2659: S = t478 * t2657;
-        let t2660: S = t2658 + t2659;
-        let t2661: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2660;
-        let t2662: S = t2661 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2663: S = t2607 + t2629;
-        let t2664: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2663;
-        let t2665: S = t2585 + t2664;
-        let t2666: S = t2651 + t2665;
-        let t2667: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2666;
-        let t2668: S = t2564 + t2667;
-        let t2669: S = t2610 + t2632;
-        let t2670: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2669;
-        let t2671: S = t2588 + t2670;
-        let t2672: S = t2654 + t2671;
-        let t2673: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2672;
-        let t2674: S = t2570 + t2673;
-        let t2675: S = t2604 + t2626;
-        let t2676: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2675;
-        let t2677: S = t2582 + t2676;
-        let t2678: S = t2648 + t2677;
-        let t2679: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2678;
-        let t2680: S = t2576 + t2679;
-        let t2681: S = t2618 + t2640;
-        let t2682: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2681;
-        let t2683: S = t2596 + t2682;
-        let t2684: S = t2662 + t2683;
-        let t2685: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2684;
-        let t2686: S = t2582 + t2685;
-        let t2687: S = t739 * t2680;
-        let t2688: S = t518 * t2687;
-        let t2689: S = t2161 + t2688;
-        let t2690: S = t525 * t2680;
-        let t2691: S = t518 * t2690;
-        let t2692: S = t2165 + t2691;
+        let t2673: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2672;
+        let t2674: S = t441 * t2664;
+        let t2675: S = t426 * t2673;
+        let t2676: S = t2674 + t2675;
+        let t2677: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2676;
+        let t2678: S = t2677 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2683: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2664;
+        let t2684: S = t2658 + t2683;
+        let t2685: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2678;
+        let t2686: S = t2664 + t2685;
+        let t2687: S = t787 * t2684;
+        let t2688: S = t452 * t2687;
+        let t2689: S = t2121 + t2688;
+        let t2690: S = t455 * t2684;
+        let t2691: S = t452 * t2690;
+        let t2692: S = t2125 + t2691;
         let t2693: S = -t2686;
-        let t2694: S = if ::mpc_runtime::Scalar::value(t524)
+        let t2694: S = if ::mpc_runtime::Scalar::value(t454)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
             t2686
@@ -3924,23 +3954,23 @@ impl AsrTrackerRti {
             t2693
         };
         let t2695: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2694;
-        let t2696: S = t537 * t2686;
-        let t2697: S = t524 * t2695;
+        let t2696: S = t469 * t2686;
+        let t2697: S = t454 * t2695;
         let t2698: S = t2696 + t2697;
         let t2699: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2698;
         let t2700: S = t2699 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
         let t2705: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2686;
-        let t2706: S = t2680 + t2705;
+        let t2706: S = t2658 + t2705;
         let t2707: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2700;
-        let t2708: S = t2686 + t2707;
-        let t2709: S = t744 * t2706;
-        let t2710: S = t548 * t2709;
-        let t2711: S = t2195 + t2710;
-        let t2712: S = t551 * t2706;
-        let t2713: S = t548 * t2712;
-        let t2714: S = t2199 + t2713;
+        let t2708: S = t2664 + t2707;
+        let t2709: S = t793 * t2706;
+        let t2710: S = t480 * t2709;
+        let t2711: S = t2155 + t2710;
+        let t2712: S = t483 * t2706;
+        let t2713: S = t480 * t2712;
+        let t2714: S = t2159 + t2713;
         let t2715: S = -t2708;
-        let t2716: S = if ::mpc_runtime::Scalar::value(t550)
+        let t2716: S = if ::mpc_runtime::Scalar::value(t482)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
             t2708
@@ -3948,23 +3978,23 @@ impl AsrTrackerRti {
             t2715
         };
         let t2717: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2716;
-        let t2718: S = t563 * t2708;
-        let t2719: S = t550 * t2717;
+        let t2718: S = t497 * t2708;
+        let t2719: S = t482 * t2717;
         let t2720: S = t2718 + t2719;
         let t2721: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2720;
         let t2722: S = t2721 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2727: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2708;
-        let t2728: S = t2680 + t2727;
-        let t2729: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2722;
-        let t2730: S = t2686 + t2729;
-        let t2731: S = t749 * t2728;
-        let t2732: S = t574 * t2731;
-        let t2733: S = t2229 + t2732;
-        let t2734: S = t577 * t2728;
-        let t2735: S = t574 * t2734;
-        let t2736: S = t2233 + t2735;
+        let t2727: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2708;
+        let t2728: S = t2658 + t2727;
+        let t2729: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2722;
+        let t2730: S = t2664 + t2729;
+        let t2731: S = t799 * t2728;
+        let t2732: S = t508 * t2731;
+        let t2733: S = t2189 + t2732;
+        let t2734: S = t511 * t2728;
+        let t2735: S = t508 * t2734;
+        let t2736: S = t2193 + t2735;
         let t2737: S = -t2730;
-        let t2738: S = if ::mpc_runtime::Scalar::value(t576)
+        let t2738: S = if ::mpc_runtime::Scalar::value(t510)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
             t2730
@@ -3972,95 +4002,191 @@ impl AsrTrackerRti {
             t2737
         };
         let t2739: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2738;
-        let t2740: S = t589 * t2730;
-        let t2741: S = t576 * t2739;
+        let t2740: S = t525 * t2730;
+        let t2741: S = t510 * t2739;
         let t2742: S = t2740 + t2741;
         let t2743: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2742;
         let t2744: S = t2743 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2749: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2730;
-        let t2750: S = t2680 + t2749;
-        let t2751: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2744;
-        let t2752: S = t2686 + t2751;
-        let t2753: S = t754 * t2750;
-        let t2754: S = t600 * t2753;
-        let t2755: S = t2263 + t2754;
-        let t2756: S = t603 * t2750;
-        let t2757: S = t600 * t2756;
-        let t2758: S = t2267 + t2757;
-        let t2759: S = -t2752;
-        let t2760: S = if ::mpc_runtime::Scalar::value(t602)
+        let t2745: S = t2689 + t2711;
+        let t2746: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2745;
+        let t2747: S = t2667 + t2746;
+        let t2748: S = t2733 + t2747;
+        let t2749: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2748;
+        let t2750: S = t2646 + t2749;
+        let t2751: S = t2692 + t2714;
+        let t2752: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2751;
+        let t2753: S = t2670 + t2752;
+        let t2754: S = t2736 + t2753;
+        let t2755: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2754;
+        let t2756: S = t2652 + t2755;
+        let t2757: S = t2686 + t2708;
+        let t2758: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2757;
+        let t2759: S = t2664 + t2758;
+        let t2760: S = t2730 + t2759;
+        let t2761: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2760;
+        let t2762: S = t2658 + t2761;
+        let t2763: S = t2700 + t2722;
+        let t2764: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2763;
+        let t2765: S = t2678 + t2764;
+        let t2766: S = t2744 + t2765;
+        let t2767: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2766;
+        let t2768: S = t2664 + t2767;
+        let t2769: S = t813 * t2762;
+        let t2770: S = t552 * t2769;
+        let t2771: S = t2243 + t2770;
+        let t2772: S = t559 * t2762;
+        let t2773: S = t552 * t2772;
+        let t2774: S = t2247 + t2773;
+        let t2775: S = -t2768;
+        let t2776: S = if ::mpc_runtime::Scalar::value(t558)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2752
+            t2768
         } else {
-            t2759
+            t2775
         };
-        let t2761: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2760;
-        let t2762: S = t615 * t2752;
-        let t2763: S = t602 * t2761;
-        let t2764: S = t2762 + t2763;
-        let t2765: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2764;
-        let t2766: S = t2765 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2767: S = t2711 + t2733;
-        let t2768: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2767;
-        let t2769: S = t2689 + t2768;
-        let t2770: S = t2755 + t2769;
-        let t2771: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2770;
-        let t2772: S = t2668 + t2771;
-        let t2773: S = t2714 + t2736;
-        let t2774: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2773;
-        let t2775: S = t2692 + t2774;
-        let t2776: S = t2758 + t2775;
-        let t2777: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2776;
-        let t2778: S = t2674 + t2777;
-        let t2779: S = t2708 + t2730;
-        let t2780: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2779;
-        let t2781: S = t2686 + t2780;
-        let t2782: S = t2752 + t2781;
-        let t2783: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2782;
-        let t2784: S = t2680 + t2783;
-        let t2785: S = t2722 + t2744;
-        let t2786: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2785;
-        let t2787: S = t2700 + t2786;
-        let t2788: S = t2766 + t2787;
-        let t2789: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2788;
-        let t2790: S = t2686 + t2789;
+        let t2777: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2776;
+        let t2778: S = t573 * t2768;
+        let t2779: S = t558 * t2777;
+        let t2780: S = t2778 + t2779;
+        let t2781: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2780;
+        let t2782: S = t2781 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2787: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2768;
+        let t2788: S = t2762 + t2787;
+        let t2789: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2782;
+        let t2790: S = t2768 + t2789;
+        let t2791: S = t819 * t2788;
+        let t2792: S = t584 * t2791;
+        let t2793: S = t2277 + t2792;
+        let t2794: S = t587 * t2788;
+        let t2795: S = t584 * t2794;
+        let t2796: S = t2281 + t2795;
+        let t2797: S = -t2790;
+        let t2798: S = if ::mpc_runtime::Scalar::value(t586)
+            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
+        {
+            t2790
+        } else {
+            t2797
+        };
+        let t2799: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2798;
+        let t2800: S = t601 * t2790;
+        let t2801: S = t586 * t2799;
+        let t2802: S = t2800 + t2801;
+        let t2803: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2802;
+        let t2804: S = t2803 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2809: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2790;
+        let t2810: S = t2762 + t2809;
+        let t2811: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2804;
+        let t2812: S = t2768 + t2811;
+        let t2813: S = t825 * t2810;
+        let t2814: S = t612 * t2813;
+        let t2815: S = t2311 + t2814;
+        let t2816: S = t615 * t2810;
+        let t2817: S = t612 * t2816;
+        let t2818: S = t2315 + t2817;
+        let t2819: S = -t2812;
+        let t2820: S = if ::mpc_runtime::Scalar::value(t614)
+            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
+        {
+            t2812
+        } else {
+            t2819
+        };
+        let t2821: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2820;
+        let t2822: S = t629 * t2812;
+        let t2823: S = t614 * t2821;
+        let t2824: S = t2822 + t2823;
+        let t2825: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2824;
+        let t2826: S = t2825 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2831: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2812;
+        let t2832: S = t2762 + t2831;
+        let t2833: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2826;
+        let t2834: S = t2768 + t2833;
+        let t2835: S = t831 * t2832;
+        let t2836: S = t640 * t2835;
+        let t2837: S = t2345 + t2836;
+        let t2838: S = t643 * t2832;
+        let t2839: S = t640 * t2838;
+        let t2840: S = t2349 + t2839;
+        let t2841: S = -t2834;
+        let t2842: S = if ::mpc_runtime::Scalar::value(t642)
+            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
+        {
+            t2834
+        } else {
+            t2841
+        };
+        let t2843: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2842;
+        let t2844: S = t657 * t2834;
+        let t2845: S = t642 * t2843;
+        let t2846: S = t2844 + t2845;
+        let t2847: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2846;
+        let t2848: S = t2847 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2849: S = t2793 + t2815;
+        let t2850: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2849;
+        let t2851: S = t2771 + t2850;
+        let t2852: S = t2837 + t2851;
+        let t2853: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2852;
+        let t2854: S = t2750 + t2853;
+        let t2855: S = t2796 + t2818;
+        let t2856: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2855;
+        let t2857: S = t2774 + t2856;
+        let t2858: S = t2840 + t2857;
+        let t2859: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2858;
+        let t2860: S = t2756 + t2859;
+        let t2861: S = t2790 + t2812;
+        let t2862: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2861;
+        let t2863: S = t2768 + t2862;
+        let t2864: S = t2834 + t2863;
+        let t2865: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2864;
+        let t2866: S = t2762 + t2865;
+        let t2867: S = t2804 + t2826;
+        let t2868: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2867;
+        let t2869: S = t2782 + t2868;
+        let t2870: S = t2848 + t2869;
+        let t2871: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2870;
+        let t2872: S = t2768 + t2871;
         (
-            [t624, t630, t636, t642, t648],
+            [t666, t672, t678, t684, t690],
             [
-                t761,
-                t1119,
-                t1570,
-                t762,
-                t1125,
-                t1576,
-                t1582,
-                t1131,
-                t1588,
-                t2291,
-                t2291,
-                t2772,
-                t2772,
-                t2297,
-                t2297,
-                t2778,
-                t2778,
-                t2303,
-                t2303,
-                t2784,
-                t2784,
-                t2309,
-                t2309,
-                t2309,
-                t2309,
-                t2315,
-                t2315,
-                t2790,
-                t2790,
+                t838,
+                t1201,
+                t1652,
+                t844,
+                t1207,
+                t1658,
+                t1664,
+                t1213,
+                t1670,
+                t2373,
+                t2373,
+                t2854,
+                t2854,
+                t2379,
+                t2379,
+                t2860,
+                t2860,
+                t2385,
+                t2385,
+                t2866,
+                t2866,
+                t2391,
+                t2391,
+                t2391,
+                t2391,
+                t2397,
+                t2397,
+                t2872,
+                t2872,
             ],
         )
     }
@@ -4068,7 +4194,7 @@ impl AsrTrackerRti {
     #[allow(unused_variables, clippy::all)]
     pub fn observe<S: ::mpc_runtime::Scalar>(
         x: &[S; 5usize],
-        p: &[S; 2usize],
+        p: &[S; 4usize],
     ) -> ([S; 5usize], [S; 0usize]) {
         let t0: S = x[0usize];
         let t1: S = x[1usize];
@@ -4081,7 +4207,7 @@ impl AsrTrackerRti {
     #[allow(unused_variables, clippy::all)]
     pub fn observed<S: ::mpc_runtime::Scalar>(
         x: &[S; 5usize],
-        p: &[S; 2usize],
+        p: &[S; 4usize],
     ) -> [S; 5usize] {
         let t0: S = x[0usize];
         let t1: S = x[1usize];
@@ -4096,7 +4222,7 @@ impl<T> ::mpc_runtime::mpc::Model for AsrTrackerRti<T> {
         name: "AsrTrackerRti",
         states: &["x", "y", "theta", "u", "r"],
         inputs: &["f1", "f2", "f3", "f4"],
-        params: &["u_max", "r_max"],
+        params: &["u_max", "r_max", "cx", "cy"],
         outputs: &[],
         prediction: 20usize,
         control: 2usize,
@@ -4170,18 +4296,18 @@ impl<T> ::mpc_runtime::mpc::Model for AsrTrackerRti<T> {
     fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
         let x: [S; 5usize] = ::core::array::from_fn(|i| x[i]);
         let u: [S; 4usize] = ::core::array::from_fn(|i| u[i]);
-        let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
+        let p: [S; 4usize] = ::core::array::from_fn(|i| p[i]);
         next.copy_from_slice(&AsrTrackerRti::step(&x, &u, &p));
     }
     fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
         let x: [S; 5usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
+        let p: [S; 4usize] = ::core::array::from_fn(|i| p[i]);
         y.copy_from_slice(&AsrTrackerRti::outputs(&x, &p));
     }
     #[allow(unused_variables)]
     fn penalty<S: ::mpc_runtime::Scalar>(j: usize, x: &[S], p: &[S], entry: &[S]) -> S {
         let x: [S; 5usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
+        let p: [S; 4usize] = ::core::array::from_fn(|i| p[i]);
         panic!("{} has no penalty {j}", "AsrTrackerRti")
     }
 }
@@ -4193,7 +4319,7 @@ impl AsrTrackerRti {
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
     /// derivatives, condensing) and one prediction, counted in the macro; an SQP
     /// iteration repeats it.
-    pub const GENERATED_OPERATIONS: usize = 71904usize;
+    pub const GENERATED_OPERATIONS: usize = 74004usize;
     /// Whether the condensing code is unrolled over the stages (else a loop).
     pub const UNROLLED: bool = false;
 }
@@ -6536,7 +6662,7 @@ for AsrTrackerRti<T> {
             (a.track.len(), 60usize),
             (a.input_reference.len(), 4usize),
             (a.previous_input.len(), 4usize),
-            (a.params.len(), 2usize),
+            (a.params.len(), 4usize),
             (decision.len(), 88usize),
         ];
         if lengths.iter().any(|(got, want)| got != want) {

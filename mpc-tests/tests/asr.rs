@@ -3,7 +3,7 @@
 
 use asr_models::controllers::{AsrReplanner, AsrTrackerRti};
 use asr_models::params::{F_MAX, R_MAX, S_OBS, T, U_MAX, U0};
-use asr_models::plant::{Plant, derivative};
+use asr_models::plant::{Deviation, Plant, derivative, derivative_off};
 use proptest::prelude::*;
 
 use crate::config;
@@ -13,29 +13,35 @@ use crate::nonlinear::sqp_agree;
 proptest! {
     #![proptest_config(config::cases(300))]
 
-    /// The tracker's declared dynamics are the plant's (1e-12); its discrete step (RK4, 5
-    /// sub-steps of 10 ms) stays within 1e-3 of the plant integrated at 1 ms (the fast yaw
-    /// pole, -58 1/s, makes its discretisation error the largest); the re-planner's
-    /// kinematics are the plant's at the fixed surge.
+    /// The tracker's declared dynamics are the plant's (1e-12), in still water and in a
+    /// current; its discrete step (RK4, 5 sub-steps of 10 ms) stays within 1e-3 of the plant
+    /// integrated at 1 ms (the fast yaw pole, -58 1/s, makes its discretisation error the
+    /// largest); the re-planner's kinematics are the plant's at the fixed surge.
     #[test]
     fn controllers_model_the_plant(
         x in in_box(vec![-5.0, -5.0, -3.2, -1.2, -2.5], vec![5.0, 5.0, 3.2, 1.2, 2.5]),
         f in prop::array::uniform4(-F_MAX..F_MAX),
+        c in in_box(vec![-0.1, -0.1], vec![0.1, 0.1]),
     ) {
         let x: [f64; 5] = [x[0], x[1], x[2], x[3], x[4]];
-        let p = [U_MAX, R_MAX];
-        let (declared, plant) = (AsrTrackerRti::dynamics(&x, &f, &p), derivative(&x, &f));
+        let water = Deviation { current: [c[0], c[1]], ..Deviation::default() };
+        let p = [U_MAX, R_MAX, c[0], c[1]];
+        let (declared, plant) = (AsrTrackerRti::dynamics(&x, &f, &p), derivative_off(&x, &f, &water));
         for i in 0..5 {
             prop_assert!((declared[i] - plant[i]).abs() <= 1e-12 * plant[i].abs().max(1.0));
         }
+        let still = derivative(&x, &f);
+        let declared = AsrTrackerRti::dynamics(&x, &f, &[U_MAX, R_MAX, 0.0, 0.0]);
+        prop_assert!((0..5).all(|i| (declared[i] - still[i]).abs() <= 1e-12 * still[i].abs().max(1.0)));
         let step = AsrTrackerRti::step(&x, &f, &p);
         let mut fine = Plant::new(x);
+        fine.deviation = water;
         fine.advance(&f, T);
         for i in 0..5 {
             prop_assert!((step[i] - fine.state[i]).abs() <= 1e-3 * fine.state[i].abs().max(1.0), "{i}: {} vs {}", step[i], fine.state[i]);
         }
-        let kin = AsrReplanner::dynamics(&[x[0], x[1], x[2]], &[x[4]], &[U0, S_OBS]);
-        let want = [U0 * x[2].cos(), U0 * x[2].sin(), x[4]];
+        let kin = AsrReplanner::dynamics(&[x[0], x[1], x[2]], &[x[4]], &[U0, S_OBS, c[0], c[1]]);
+        let want = [U0 * x[2].cos() + c[0], U0 * x[2].sin() + c[1], x[4]];
         for i in 0..3 {
             prop_assert!((kin[i] - want[i]).abs() <= 1e-12);
         }
@@ -43,7 +49,8 @@ proptest! {
 }
 
 /// Random tracker steps: the robot near the path's start, the local plan along a line,
-/// sometimes fast enough for the thrust limits or the soft speed limit to bind.
+/// sometimes fast enough for the thrust limits or the soft speed limit to bind, in a current
+/// of up to 0.05 m/s.
 fn tracker_cases() -> impl Strategy<Value = Case> {
     (
         in_box(
@@ -53,9 +60,10 @@ fn tracker_cases() -> impl Strategy<Value = Case> {
         (0.1..1.3f64, -0.5..0.5f64),
         (0.3..1.2f64, 0.5..2.0f64),
         prop::collection::vec(in_box(vec![-F_MAX; 4], vec![F_MAX; 4]), 2),
+        in_box(vec![-0.05, -0.05], vec![0.05, 0.05]),
     )
         .prop_map(
-            |(state, (speed, heading), (u_max, r_max), previous_moves)| Case {
+            |(state, (speed, heading), (u_max, r_max), previous_moves, current)| Case {
                 state,
                 track: (1..=20)
                     .map(|k| {
@@ -65,7 +73,7 @@ fn tracker_cases() -> impl Strategy<Value = Case> {
                     .collect(),
                 input_reference: vec![0.0; 4],
                 previous_input: vec![0.0; 4],
-                params: vec![u_max, r_max],
+                params: vec![u_max, r_max, current[0], current[1]],
                 previous_moves,
                 arrays: vec![],
             },
@@ -83,22 +91,24 @@ fn tracker_agrees_with_the_witness() {
 }
 
 /// Random re-planner steps: the robot on a straight path at the fixed surge, one to three
-/// obstacles (circumscribed circles) just ahead, the obstacle weight of the S_obs sweep.
+/// obstacles (circumscribed circles) just ahead, the obstacle weight of the S_obs sweep, a
+/// current of up to 0.05 m/s.
 fn replanner_cases() -> impl Strategy<Value = Case> {
     (
         in_box(vec![-0.05, -0.05, -0.3], vec![0.05, 0.05, 0.3]),
         prop::sample::select(vec![10.0, 25.0, 50.0, 100.0, 200.0]),
         prop::collection::vec(in_box(vec![0.1, -0.3, 0.05], vec![0.5, 0.3, 0.3]), 1..=3),
         prop::collection::vec(in_box(vec![-0.5], vec![0.5]), 2),
+        in_box(vec![-0.05, -0.05], vec![0.05, 0.05]),
     )
-        .prop_map(|(state, s_obs, obstacles, previous_moves)| Case {
+        .prop_map(|(state, s_obs, obstacles, previous_moves, current)| Case {
             state,
             track: (1..=15)
                 .map(|k| vec![U0 * T * k as f64, 0.0, 0.0])
                 .collect(),
             input_reference: vec![0.0],
             previous_input: vec![0.0],
-            params: vec![U0, s_obs],
+            params: vec![U0, s_obs, current[0], current[1]],
             previous_moves,
             arrays: vec![obstacles],
         })
