@@ -371,6 +371,24 @@ where
     Ok(())
 }
 
+fn robustness_chart<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    rms: &[(String, Vec<f64>)],
+    tracker_us: &[(String, Vec<f64>)],
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let halves = area.split_evenly((2, 1));
+    histogram_chart(&halves[0], "robustness: RMS error to the path", "m", rms)?;
+    histogram_chart(
+        &halves[1],
+        "robustness: median tracker solve time",
+        "us",
+        tracker_us,
+    )
+}
+
 /// `robustness.{svg,png}`: per scenario, histograms of the runs' RMS error to the path and
 /// of their median tracker solve time.
 pub fn robustness_figure(
@@ -381,25 +399,7 @@ pub fn robustness_figure(
     both(
         &dir.join("robustness"),
         (900, 800),
-        &|a| {
-            let halves = a.split_evenly((2, 1));
-            histogram_chart(&halves[0], "robustness: RMS error to the path", "m", rms)?;
-            histogram_chart(
-                &halves[1],
-                "robustness: median tracker solve time",
-                "us",
-                tracker_us,
-            )
-        },
-        &|a| {
-            let halves = a.split_evenly((2, 1));
-            histogram_chart(&halves[0], "robustness: RMS error to the path", "m", rms)?;
-            histogram_chart(
-                &halves[1],
-                "robustness: median tracker solve time",
-                "us",
-                tracker_us,
-            )
-        },
+        &|a| robustness_chart(a, rms, tracker_us),
+        &|a| robustness_chart(a, rms, tracker_us),
     )
 }

@@ -58,7 +58,8 @@ pub struct Outcome {
     pub summary: Summary,
     /// Whether the body touched an obstacle.
     pub collision: bool,
-    /// Periods with a thrust outside [-3, 3] N applied, or beyond the soft state limits.
+    /// Periods in which the tracker's thrust lay outside [-3, 3] N (the loop's clamps), or
+    /// the robot beyond the soft state limits.
     pub violations: usize,
     /// Periods in which some layer fell back.
     pub fallbacks: usize,
@@ -77,15 +78,10 @@ pub fn run_trial(scenario: &Scenario, trial: &Trial) -> Outcome {
     let run = run_off(scenario, &trial.deviation, &mut measure, &mut |_, _| {})
         .expect("the scenario fits the layers");
     let summary = Summary::new(scenario, &run);
-    let applied_outside = run
-        .records
-        .iter()
-        .filter(|r| r.thrust.iter().any(|f| f.abs() > crate::params::F_MAX))
-        .count();
     Outcome {
         trial: *trial,
         collision: summary.min_clearance.iter().any(|c| *c <= 0.0),
-        violations: applied_outside + summary.soft_limit_violations,
+        violations: summary.clamps + summary.soft_limit_violations,
         fallbacks: run
             .records
             .iter()
