@@ -6501,6 +6501,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
     ) -> Result<AsrTrackerRtiStep<T>, ::mpc_runtime::mpc::SolveError> {
         use ::mpc_runtime::mpc::SolveError;
         Self::check(state, reference, params)?;
+        let warm = self.solver.solution().active;
         for j in 0..2usize {
             let src = (j + 1).min(1usize);
             for i in 0..4usize {
@@ -6589,6 +6590,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
             self.ubar = trial;
             merit = trial_merit;
             if self.linearize_at(state, reference, params).is_err() {
+                self.solver.restore_warm_start(&warm);
                 return Err(SolveError::ModelNonFinite);
             }
         }

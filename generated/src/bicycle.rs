@@ -5334,6 +5334,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Bicycle<T> {
     ) -> Result<BicycleStep<T>, ::mpc_runtime::mpc::SolveError> {
         use ::mpc_runtime::mpc::SolveError;
         Self::check(state, reference, params)?;
+        let warm = self.solver.solution().active;
         for j in 0..3usize {
             let src = (j + 1).min(2usize);
             for i in 0..2usize {
@@ -5422,6 +5423,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Bicycle<T> {
             self.ubar = trial;
             merit = trial_merit;
             if self.linearize_at(state, reference, params).is_err() {
+                self.solver.restore_warm_start(&warm);
                 return Err(SolveError::ModelNonFinite);
             }
         }

@@ -5575,6 +5575,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
     ) -> Result<ObstacleUnicycleStep<T>, ::mpc_runtime::mpc::SolveError> {
         use ::mpc_runtime::mpc::SolveError;
         Self::check(state, reference, params)?;
+        let warm = self.solver.solution().active;
         for j in 0..3usize {
             let src = (j + 1).min(2usize);
             for i in 0..2usize {
@@ -5663,6 +5664,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
             self.ubar = trial;
             merit = trial_merit;
             if self.linearize_at(state, reference, params).is_err() {
+                self.solver.restore_warm_start(&warm);
                 return Err(SolveError::ModelNonFinite);
             }
         }

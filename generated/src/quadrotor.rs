@@ -3059,6 +3059,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
     ) -> Result<QuadrotorStep<T>, ::mpc_runtime::mpc::SolveError> {
         use ::mpc_runtime::mpc::SolveError;
         Self::check(state, reference, params)?;
+        let warm = self.solver.solution().active;
         for j in 0..3usize {
             let src = (j + 1).min(2usize);
             for i in 0..2usize {
@@ -3147,6 +3148,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
             self.ubar = trial;
             merit = trial_merit;
             if self.linearize_at(state, reference, params).is_err() {
+                self.solver.restore_warm_start(&warm);
                 return Err(SolveError::ModelNonFinite);
             }
         }

@@ -3581,6 +3581,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
     ) -> Result<UnicycleStep<T>, ::mpc_runtime::mpc::SolveError> {
         use ::mpc_runtime::mpc::SolveError;
         Self::check(state, reference, params)?;
+        let warm = self.solver.solution().active;
         for j in 0..3usize {
             let src = (j + 1).min(2usize);
             for i in 0..2usize {
@@ -3669,6 +3670,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
             self.ubar = trial;
             merit = trial_merit;
             if self.linearize_at(state, reference, params).is_err() {
+                self.solver.restore_warm_start(&warm);
                 return Err(SolveError::ModelNonFinite);
             }
         }
@@ -5563,6 +5565,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
     ) -> Result<UnicycleLoopedStep<T>, ::mpc_runtime::mpc::SolveError> {
         use ::mpc_runtime::mpc::SolveError;
         Self::check(state, reference, params)?;
+        let warm = self.solver.solution().active;
         for j in 0..3usize {
             let src = (j + 1).min(2usize);
             for i in 0..2usize {
@@ -5651,6 +5654,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
             self.ubar = trial;
             merit = trial_merit;
             if self.linearize_at(state, reference, params).is_err() {
+                self.solver.restore_warm_start(&warm);
                 return Err(SolveError::ModelNonFinite);
             }
         }

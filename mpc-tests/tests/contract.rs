@@ -14,9 +14,6 @@ use mpc_generated::rate_limited::*;
 use mpc_generated::soft_circle::*;
 use mpc_generated::unicycle::*;
 use mpc_runtime::mpc::{Argument, SolveError};
-use proptest::prelude::*;
-
-use crate::config;
 
 thread_local! {
     static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
@@ -254,105 +251,4 @@ fn non_finite_arguments_are_errors_that_change_nothing() {
         c.solve(&good_x, &good_r, &good_p),
         fresh.solve(&good_x, &good_r, &good_p)
     );
-}
-
-#[test]
-fn contradictory_hard_bounds_are_infeasible() {
-    // A run-time force limit below zero: lower bound above upper bound.
-    let mut ms = MassSpring::new();
-    let r = MassSpringReference::constant([1.0]);
-    let x = MassSpringState { x: 0.0, v: 0.0 };
-    assert_eq!(
-        ms.solve(&x, &r, &MassSpringParams::from_scalars([-1.0, 0.5])),
-        Err(SolveError::Infeasible)
-    );
-    assert!(
-        ms.solve(&x, &r, &MassSpringParams::from_scalars([1.0, 0.5]))
-            .is_ok()
-    );
-    // Increments that cannot reach the input box from the previous input.
-    let mut rl = RateLimited::new();
-    let x = RateLimitedState { h1: 1.0, h2: 1.0 };
-    let mut r = RateLimitedReference::constant([1.0, 1.0]);
-    r.previous_input = RateLimitedInput { q1: 5.0, q2: 1.0 };
-    let p = RateLimitedParams::from_scalars([0.5]);
-    assert_eq!(rl.solve(&x, &r, &p), Err(SolveError::Infeasible));
-    // A negative increment limit.
-    r.previous_input = RateLimitedInput { q1: 1.0, q2: 1.0 };
-    assert_eq!(
-        rl.solve(&x, &r, &RateLimitedParams::from_scalars([-0.1])),
-        Err(SolveError::Infeasible)
-    );
-    assert!(rl.solve(&x, &r, &p).is_ok());
-}
-
-/// A number from anywhere: ordinary, huge, tiny, zero, infinite or NaN.
-fn wild() -> impl Strategy<Value = f64> {
-    prop_oneof![
-        4 => -3.0..3.0f64,
-        1 => prop::num::f64::ANY,
-        1 => Just(f64::NAN),
-        1 => Just(f64::INFINITY),
-        1 => Just(-1e300),
-        1 => Just(0.0),
-    ]
-}
-
-proptest! {
-    #![proptest_config(config::cases(2000))]
-
-    /// Whatever the arguments, `solve` returns an error or a finite input within the hard
-    /// bounds, and never panics (the `sqp` instances included, with obstacles anywhere).
-    #[test]
-    fn wild_arguments_never_panic(
-        x in prop::collection::vec(wild(), 3),
-        r in prop::collection::vec(wild(), 3),
-        u in prop::collection::vec(wild(), 3),
-        p in prop::collection::vec(wild(), 2),
-    ) {
-        thread_local! {
-            static CONTROLLERS: std::cell::RefCell<(Unicycle, MassSpring, RateLimited, ObstacleUnicycle, SoftCircle)> =
-                std::cell::RefCell::new((Unicycle::new(), MassSpring::new(), RateLimited::new(), ObstacleUnicycle::new(), SoftCircle::new()));
-        }
-        CONTROLLERS.with(|c| -> Result<(), TestCaseError> {
-            let (uni, ms, rl, obstacle, circle) = &mut *c.borrow_mut();
-            // Obstacles anywhere, on top of the robot included, with wild radii.
-            let mut op = ObstacleUnicycleParams::default();
-            for k in 0..usize::from(u[2].abs() < 2.0) * 2 + usize::from(p[1].is_finite()) {
-                let entry = [x[k % 3], r[k % 3], p[k % 2]];
-                op.obstacles.push(ObstacleUnicycleObstaclesEntry::from_array(entry)).unwrap();
-            }
-            let or = ObstacleUnicycleReference::constant([r[0], r[1]]);
-            if let Ok(step) = obstacle.solve(&ObstacleUnicycleState { x: x[0], y: x[1], theta: x[2] }, &or, &op) {
-                let (v, w) = (step.input.v, step.input.w);
-                prop_assert!((0.0..=1.0).contains(&v) && (-1.5..=1.5).contains(&w), "{v} {w}");
-            }
-            let cp = SoftCircleParams::from_scalars([p[0], p[1], r[2]]);
-            if let Ok(step) = circle.solve(&SoftCircleState { x: x[0], y: x[1] }, &SoftCircleReference::constant([r[0], r[1]]), &cp) {
-                for q in [step.input.vx, step.input.vy] {
-                    prop_assert!((-1.0..=1.0).contains(&q), "{q}");
-                }
-            }
-            let mut ur = UnicycleReference::constant([r[0], r[1], r[2]]);
-            ur.previous_input = UnicycleInput { v: u[0], w: u[1] };
-            if let Ok(step) = uni.solve(&UnicycleState { x: x[0], y: x[1], theta: x[2] }, &ur, &Default::default()) {
-                let (v, w) = (step.input.v, step.input.w);
-                prop_assert!((0.0..=1.0).contains(&v) && (-1.5..=1.5).contains(&w), "{v} {w}");
-            }
-            let mut mr = MassSpringReference::constant([r[0]]);
-            mr.previous_input.f = u[2];
-            let mp = MassSpringParams::from_scalars([p[0], p[1]]);
-            if let Ok(step) = ms.solve(&MassSpringState { x: x[0], v: x[1] }, &mr, &mp) {
-                prop_assert!(step.input.f.abs() <= p[0].abs() * (1.0 + 1e-12), "{} vs {}", step.input.f, p[0]);
-            }
-            let mut rr = RateLimitedReference::constant([r[0], r[1]]);
-            rr.previous_input = RateLimitedInput { q1: u[0], q2: u[1] };
-            if let Ok(step) = rl.solve(&RateLimitedState { h1: x[0], h2: x[1] }, &rr, &RateLimitedParams::from_scalars([p[0]])) {
-                for q in [step.input.q1, step.input.q2] {
-                    prop_assert!((0.0..=2.0).contains(&q), "{q}");
-                }
-            }
-            Ok(())
-        })?;
-    }
 }

@@ -14,6 +14,7 @@ mod scenario_file;
 mod symbolic;
 mod ui;
 mod vehicles;
+mod wild_calls;
 
 /// Every allocation is counted, per thread, for `contract::solves_allocate_nothing`.
 #[global_allocator]

@@ -84,6 +84,12 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
         &self.solution
     }
 
+    /// Makes `set` the working set `Start::Previous` starts from (a controller puts back
+    /// the one it started a failed step with).
+    pub fn restore_warm_start(&mut self, set: &ActiveSet<N, M>) {
+        self.solution.active = *set;
+    }
+
     /// Forgets the previous working set, so `Start::Previous` starts cold.
     pub fn reset(&mut self) {
         self.solution = QpSolution::empty(QpStatus::Solved);
@@ -659,6 +665,10 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
             sol.active = self.member;
             sol.objective = qp.objective(&sol.z);
             sol.max_row_violation = qp.max_row_violation(&sol.z);
+        } else {
+            // A failed solve leaves the warm start as it was: a bad problem (a NaN, a
+            // contradiction) must not change how the next good one starts.
+            sol.active = self.solution.active;
         }
         self.solution = sol;
         &self.solution

@@ -1069,6 +1069,8 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
             ) -> Result<#step<T>, #rt::mpc::SolveError> {
                 use #rt::mpc::SolveError;
                 Self::check(state, reference, params)?;
+                // The warm start a failed step puts back.
+                let warm = self.solver.solution().active;
                 // Nominal moves: the previous ones shifted by a stage, the last held.
                 for j in 0..#nc {
                     let src = (j + 1).min(#last_move);
@@ -1149,7 +1151,9 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                     self.ubar = trial;
                     merit = trial_merit;
                     if self.linearize_at(state, reference, params).is_err() {
-                        // Keep the last good point (its linearisation is lost: report it).
+                        // The point's linearisation is lost: report it, and leave the
+                        // controller as it was before this step.
+                        self.solver.restore_warm_start(&warm);
                         return Err(SolveError::ModelNonFinite);
                     }
                 }
