@@ -2,8 +2,9 @@
 // the fixed surge u0 with the yaw rate as input in [-0.5, 0.5] rad/s, Euler T = 0.05 s,
 // Np = 15, Nc = 2, Q = diag(10, 10, 0.5), input weight 0.1, and the obstacle term
 // `S_obs * v / (clearance^2 + zeta)` for every obstacle, v = u0^2, with the smoothed
-// clearance to each obstacle's circumscribed circle (finite, pointing outward everywhere); the
-// estimated water current (cx, cy) carries the robot (0 in still water).
+// clearance to each obstacle's circle (finite, pointing outward everywhere; the loop gives the
+// circumscribed circle grown by the robot's radius); the estimated water current (cx, cy)
+// carries the robot (0 in still water).
 mpc_macros::mpc! {
     /// The ASR's re-planner: bends the path around the obstacles.
     pub controller AsrReplanner {

@@ -33,14 +33,14 @@ impl Default for Apf {
     }
 }
 
-/// The clearance of `p` to the obstacle's circumscribed circle (the same clearance the
+/// The clearance of `p` to the obstacle's planning circle (the same clearance the
 /// re-planner keeps), floored so that the force stays finite inside the circle, and its
 /// outward unit gradient.
 fn clearance(o: &Obstacle, p: [f64; 2]) -> (f64, [f64; 2]) {
     let c = o.centre();
     let (dx, dy) = (p[0] - c[0], p[1] - c[1]);
     let r = (dx * dx + dy * dy).sqrt().max(1e-9);
-    ((r - o.circumradius()).max(1e-3), [dx / r, dy / r])
+    ((r - o.planning_radius()).max(1e-3), [dx / r, dy / r])
 }
 
 impl Apf {

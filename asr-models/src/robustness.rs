@@ -75,6 +75,13 @@ pub fn run_trial(scenario: &Scenario, trial: &Trial) -> Outcome {
     let mut measure = |_: usize, x: [f64; 5]| -> [f64; 5] {
         std::array::from_fn(|i| x[i] + noise[i].sample(&mut rng))
     };
+    // Time for the path against the strongest current: the surge speed through the water
+    // is the re-planner's, so a current against the path slows the robot by up to CURRENT.
+    let scenario = &Scenario {
+        duration: scenario.duration * scenario.speed
+            / (scenario.speed - CURRENT).max(0.5 * scenario.speed),
+        ..scenario.clone()
+    };
     let run = run_off(scenario, &trial.deviation, &mut measure, &mut |_, _| {})
         .expect("the scenario fits the layers");
     let summary = Summary::new(scenario, &run);

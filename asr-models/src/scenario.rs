@@ -1,6 +1,7 @@
 //! Obstacles, scenarios, and DESIGN.md's geometry for the paper's scenarios A and B.
 
 use crate::apf::Apf;
+use crate::params::ROBOT_RADIUS;
 use crate::path::Path;
 
 /// What bends the path around the obstacles.
@@ -53,13 +54,22 @@ impl Obstacle {
         }
     }
 
-    /// The circumscribed circle's radius: what the re-planner's penalty keeps clear of.
+    /// The circumscribed circle's radius.
     pub fn circumradius(&self) -> f64 {
         match *self {
             Obstacle::Point { .. } => 0.0,
             Obstacle::Circle { radius, .. } => radius,
             Obstacle::Rectangle { size, .. } => 0.5 * (size[0].powi(2) + size[1].powi(2)).sqrt(),
         }
+    }
+
+    /// The radius of the circle the planners keep the robot's centre out of: the
+    /// circumscribed circle grown by the robot's radius, so that it is the body that keeps
+    /// clear. On the circle alone the penalty's push peaks with the body already over the
+    /// obstacle, and a current of a third of the speed pressed it in (6 collisions in 500
+    /// disturbed runs of B; none with the body's radius).
+    pub fn planning_radius(&self) -> f64 {
+        self.circumradius() + ROBOT_RADIUS
     }
 
     /// The distance from `p` to the obstacle (0 inside).

@@ -206,6 +206,28 @@ pub const CURRENT_GAIN: f64 = 0.01;
 /// The largest current the estimate admits [m/s].
 pub const CURRENT_BOUND: f64 = 0.2;
 
+/// The largest crab angle the reference asks for [rad]: beyond it the current is too
+/// strong across the path to be held.
+pub const MAX_CRAB: f64 = 1.0;
+
+/// The heading that keeps a robot moving at `speed` through the water on a path of tangent
+/// heading `path_heading` in `current`, and its speed along the path: the crab angle `c`
+/// cancels the current across the path (`speed sin c = -current . normal`), the rest of the
+/// speed and the current along the path move it on. With the path's own heading as the
+/// reference, a cross current holds the robot off the path by as far as it takes the
+/// heading error to cancel it (0.25 m at 0.04 m/s on B).
+pub fn crab(path_heading: f64, speed: f64, current: [f64; 2]) -> (f64, f64) {
+    let (sin, cos) = path_heading.sin_cos();
+    let across = -current[0] * sin + current[1] * cos;
+    let along = current[0] * cos + current[1] * sin;
+    let c = (-across / speed)
+        .clamp(-MAX_CRAB.sin(), MAX_CRAB.sin())
+        .asin();
+    // Always onward, however strong the current against the path.
+    let ground = (speed * c.cos() + along).max(0.1 * speed);
+    (path_heading + c, ground)
+}
+
 /// A capped solve whose scaled KKT residual exceeds this is not trusted.
 pub const TRUSTED_RESIDUAL: f64 = 1e-3;
 
@@ -277,11 +299,15 @@ impl TwoLayer {
         state: &[f64; 5],
         s0: f64,
     ) -> Result<(Vec<[f64; 3]>, AsrReplannerStep), SolveError> {
-        // The re-planner's reference: the path from the start point at the surge speed.
-        let track = std::array::from_fn(|k| {
-            let s = s0 + scenario.speed * T * (k + 1) as f64;
+        // The re-planner's reference: the path from the start point at the speed over
+        // ground, headed into the estimated current by the crab angle that holds the path.
+        let mut s = s0;
+        let track = std::array::from_fn(|_| {
+            let (_, along) = crab(scenario.path.heading(s), scenario.speed, self.current);
+            s += along * T;
             let q = scenario.path.point(s);
-            [q[0], q[1], unwrap_near(scenario.path.heading(s), state[2])]
+            let (heading, _) = crab(scenario.path.heading(s), scenario.speed, self.current);
+            [q[0], q[1], unwrap_near(heading, state[2])]
         });
         let reference = AsrReplannerReference {
             track,
@@ -300,7 +326,7 @@ impl TwoLayer {
             let entry = AsrReplannerObstaclesEntry {
                 ox,
                 oy,
-                radius: o.circumradius(),
+                radius: o.planning_radius(),
             };
             params
                 .obstacles

@@ -508,16 +508,19 @@ fn sensor_faults_fall_back_and_recover() {
     assert!(result.max_thrust() <= F_MAX && result.clamps == 0);
 }
 
-/// A small sample of `asr robustness` (the same draws as its first runs): with the plant's
-/// masses and damping off by up to 20%, a current of up to 0.05 m/s and noise on every
-/// measured state, no run touches an obstacle or violates a limit, and every run reaches
-/// the end.
+/// A small sample of `asr robustness --seed 1`: its first three draws, and its hardest (the
+/// runs that touched an obstacle or ran out of time before the planners kept the body's
+/// radius clear and aimed into the current). With the plant's masses and damping off by up
+/// to 20%, a current of up to 0.05 m/s and noise on every measured state, no run touches an
+/// obstacle or violates a limit, and every run reaches the end.
 #[test]
 fn robustness_sample_has_no_collision_or_violation() {
     use asr_models::robustness::{Report, Trial, run_trial};
     use asr_models::scenario::Scenario;
-    for scenario in [Scenario::a(), Scenario::b()] {
+    let hardest: [&[u64]; 2] = [&[121], &[27, 61, 187, 299, 313]];
+    for (scenario, hardest) in [Scenario::a(), Scenario::b()].into_iter().zip(hardest) {
         let outcomes: Vec<_> = (0..3)
+            .chain(hardest.iter().copied())
             .map(|k| run_trial(&scenario, &Trial::draw(1, k)))
             .collect();
         let report = Report::new(&scenario.name, &outcomes);

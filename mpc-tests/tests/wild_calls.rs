@@ -532,8 +532,9 @@ fn contradictory_hard_constraints_are_infeasible_and_soft_ones_solve() {
             }
         }
     }
-    // mass_spring's force limit; rate_limited's increment limit and previous input;
-    // the ASR tracker's, the bicycle's and the differential drive's previous inputs.
-    assert!(hard >= 6, "{hard} hard contradictions tried");
-    assert!(soft >= 4, "{soft} soft contradictions tried");
+    // Hard: mass_spring's force limit, rate_limited's increment limits and previous
+    // inputs, the previous inputs of both ASR tracker sketches, the bicycle and both
+    // differential drives. Soft: the run-time speed limits and the states far out.
+    assert!(hard >= 14, "{hard} hard contradictions tried");
+    assert!(soft >= 15, "{soft} soft contradictions tried");
 }
