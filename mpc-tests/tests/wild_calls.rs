@@ -472,10 +472,40 @@ const CASES: u32 = 2_500;
 
 #[test]
 fn wild_calls_return_an_error_or_a_valid_input_and_corrupt_nothing() {
+    // The error kinds, as the table's columns.
+    const KINDS: [&str; 10] = [
+        "NonFinite(State)",
+        "NonFinite(Reference)",
+        "NonFinite(PreviousInput)",
+        "NonFinite(Params)",
+        "ModelNonFinite",
+        "Infeasible",
+        "NotConvex",
+        "QpNonFinite",
+        "Inaccurate",
+        "Dimensions",
+    ];
+    let row = |name: &str, t: &Tally| {
+        let counts: Vec<String> = KINDS
+            .iter()
+            .map(|k| t.errors.get(*k).copied().unwrap_or(0).to_string())
+            .collect();
+        println!(
+            "| {name} | {} | {} | {} |",
+            t.calls,
+            t.solved,
+            counts.join(" | ")
+        );
+        assert!(
+            t.errors.keys().all(|k| KINDS.contains(&k.as_str())),
+            "{:?}",
+            t.errors
+        );
+    };
     let mut total = Tally::default();
     let mut failures = Vec::new();
-    println!("| instance | calls | solved | errors by kind |");
-    println!("| --- | --- | --- | --- |");
+    println!("| instance | calls | solved | {} |", KINDS.join(" | "));
+    println!("|{}", " --- |".repeat(KINDS.len() + 3));
     for instance in instances() {
         assert_eq!(
             instance.good().map(|_| ()),
@@ -485,13 +515,7 @@ fn wild_calls_return_an_error_or_a_valid_input_and_corrupt_nothing() {
         );
         match instance.wild_calls(CASES) {
             Ok(t) => {
-                println!(
-                    "| {} | {} | {} | {:?} |",
-                    instance.name(),
-                    t.calls,
-                    t.solved,
-                    t.errors
-                );
+                row(instance.name(), &t);
                 total.calls += t.calls;
                 total.solved += t.solved;
                 for (k, n) in t.errors {
@@ -501,10 +525,7 @@ fn wild_calls_return_an_error_or_a_valid_input_and_corrupt_nothing() {
             Err(e) => failures.push(e),
         }
     }
-    println!(
-        "| all | {} | {} | {:?} |",
-        total.calls, total.solved, total.errors
-    );
+    row("all", &total);
     assert!(failures.is_empty(), "{failures:#?}");
     assert!(total.calls >= 100_000, "{} calls", total.calls);
     // The draws reach the solvers, not only the argument checks.
