@@ -1,7 +1,7 @@
 //! Runs `count` closed-loop steps of one controller, for instruction counts under valgrind:
 //! `valgrind --tool=callgrind target/release/examples/solve_loop <controller> <count>`, with
 //! `<controller>` one of `unicycle`, `unicycle_looped`, `asr`, `asr_unrolled`, `replanner`
-//! (the ASR re-planner on scenario A's recorded solves). The difference
+//! (the ASR re-planner on scenario A's recorded solves, all of them). The difference
 //! between two counts divided by the difference in steps is the cost of one step, free of
 //! the machine's timing noise.
 
@@ -109,7 +109,7 @@ fn main() {
         ),
         "replanner" => {
             // The ASR re-planner's solves of scenario A's first periods, replayed.
-            let periods = mpc_tests::asr::record(&asr_models::scenario::Scenario::a(), 200);
+            let periods = mpc_tests::asr::record(&asr_models::scenario::Scenario::a(), 1300);
             let mut c = asr_models::controllers::AsrReplanner::new();
             (0..count)
                 .map(|k| {

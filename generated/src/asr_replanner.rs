@@ -574,7 +574,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for AsrReplanner<T>
     fn default() -> Self {
         let mut c = Self {
             qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
-            solver: ::mpc_runtime::qp::DenseQpSolver::default(),
+            solver: ::core::default::Default::default(),
             moves: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 2usize],
             ubar: [<T as ::mpc_runtime::Real>::ZERO; 2usize],
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
@@ -2403,7 +2403,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
     ) -> Result<AsrReplannerStep<T>, ::mpc_runtime::mpc::SolveError> {
         use ::mpc_runtime::mpc::SolveError;
         Self::check(state, reference, params)?;
-        let warm = self.solver.solution().active;
+        let warm = self.solver.warm_start();
         for j in 0..2usize {
             let src = (j + 1).min(1usize);
             for i in 0..1usize {
@@ -2421,6 +2421,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
         };
         let mut iterations = 0;
         let mut qp_iterations = 0;
+        let mut qp_operations = 0;
         let mut step_length = <T as ::mpc_runtime::Real>::ONE;
         let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
         let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
@@ -2437,9 +2438,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
             if iterations == 50usize {
                 break;
             }
-            let solution = self
+            let solution = *self
                 .solver
                 .solve(&self.qp, ::mpc_runtime::qp::Start::Previous);
+            qp_operations += self.solver.operations();
             qp_iterations += solution.iterations;
             if let Some(e) = SolveError::from_qp(solution.status) {
                 if iterations == 0 {
@@ -2542,14 +2544,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
             status,
             max_row_violation,
             bound_projection,
-            operations: iterations * AsrReplanner::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(
-                    2usize,
-                    2usize,
-                    0usize,
-                    qp_iterations,
-                    false,
-                ),
+            operations: iterations * AsrReplanner::GENERATED_OPERATIONS + qp_operations,
         })
     }
 }

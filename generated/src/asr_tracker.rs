@@ -8,7 +8,7 @@
 #[derive(Clone, Debug)]
 pub struct AsrTracker<T = f64> {
     qp: ::mpc_runtime::qp::QpProblem<T, 88usize, 82usize>,
-    solver: ::mpc_runtime::qp::DenseQpSolver<T, 88usize, 82usize>,
+    solver: ::mpc_runtime::qp::SoftQpSolver<T, 88usize, 8usize, 82usize>,
     moves: [[T; 4usize]; 2usize],
     ubar: [T; 8usize],
     xbar: [[T; 5usize]; 21usize],
@@ -4238,7 +4238,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for AsrTracker<T> {
     fn default() -> Self {
         let mut c = Self {
             qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
-            solver: ::mpc_runtime::qp::DenseQpSolver::default(),
+            solver: ::core::default::Default::default(),
             moves: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize],
             ubar: [<T as ::mpc_runtime::Real>::ZERO; 8usize],
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 21usize],
@@ -6480,7 +6480,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
     ) -> Result<AsrTrackerStep<T>, ::mpc_runtime::mpc::SolveError> {
         use ::mpc_runtime::mpc::SolveError;
         Self::check(state, reference, params)?;
-        let warm = self.solver.solution().active;
+        let warm = self.solver.warm_start();
         for j in 0..2usize {
             let src = (j + 1).min(1usize);
             for i in 0..4usize {
@@ -6498,6 +6498,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
         };
         let mut iterations = 0;
         let mut qp_iterations = 0;
+        let mut qp_operations = 0;
         let mut step_length = <T as ::mpc_runtime::Real>::ONE;
         let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
         let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
@@ -6514,9 +6515,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
             if iterations == 1usize {
                 break;
             }
-            let solution = self
+            let solution = *self
                 .solver
                 .solve(&self.qp, ::mpc_runtime::qp::Start::Previous);
+            qp_operations += self.solver.operations();
             qp_iterations += solution.iterations;
             if let Some(e) = SolveError::from_qp(solution.status) {
                 if iterations == 0 {
@@ -6619,14 +6621,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
             status,
             max_row_violation,
             bound_projection,
-            operations: iterations * AsrTracker::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(
-                    88usize,
-                    8usize,
-                    82usize,
-                    qp_iterations,
-                    false,
-                ),
+            operations: iterations * AsrTracker::GENERATED_OPERATIONS + qp_operations,
         })
     }
 }
@@ -6720,7 +6715,7 @@ for AsrTracker<T> {
 #[derive(Clone, Debug)]
 pub struct AsrTrackerUnrolled<T = f64> {
     qp: ::mpc_runtime::qp::QpProblem<T, 88usize, 82usize>,
-    solver: ::mpc_runtime::qp::DenseQpSolver<T, 88usize, 82usize>,
+    solver: ::mpc_runtime::qp::SoftQpSolver<T, 88usize, 8usize, 82usize>,
     moves: [[T; 4usize]; 2usize],
     ubar: [T; 8usize],
     xbar: [[T; 5usize]; 21usize],
@@ -10950,7 +10945,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for AsrTrackerUnrol
     fn default() -> Self {
         let mut c = Self {
             qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
-            solver: ::mpc_runtime::qp::DenseQpSolver::default(),
+            solver: ::core::default::Default::default(),
             moves: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize],
             ubar: [<T as ::mpc_runtime::Real>::ZERO; 8usize],
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 21usize],
@@ -22891,7 +22886,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
     ) -> Result<AsrTrackerUnrolledStep<T>, ::mpc_runtime::mpc::SolveError> {
         use ::mpc_runtime::mpc::SolveError;
         Self::check(state, reference, params)?;
-        let warm = self.solver.solution().active;
+        let warm = self.solver.warm_start();
         for j in 0..2usize {
             let src = (j + 1).min(1usize);
             for i in 0..4usize {
@@ -22909,6 +22904,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
         };
         let mut iterations = 0;
         let mut qp_iterations = 0;
+        let mut qp_operations = 0;
         let mut step_length = <T as ::mpc_runtime::Real>::ONE;
         let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
         let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
@@ -22925,9 +22921,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
             if iterations == 1usize {
                 break;
             }
-            let solution = self
+            let solution = *self
                 .solver
                 .solve(&self.qp, ::mpc_runtime::qp::Start::Previous);
+            qp_operations += self.solver.operations();
             qp_iterations += solution.iterations;
             if let Some(e) = SolveError::from_qp(solution.status) {
                 if iterations == 0 {
@@ -23031,13 +23028,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
             max_row_violation,
             bound_projection,
             operations: iterations * AsrTrackerUnrolled::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(
-                    88usize,
-                    8usize,
-                    82usize,
-                    qp_iterations,
-                    false,
-                ),
+                + qp_operations,
         })
     }
 }

@@ -8,7 +8,7 @@
 #[derive(Clone, Debug)]
 pub struct AsrTrackerRti<T = f64> {
     qp: ::mpc_runtime::qp::QpProblem<T, 88usize, 80usize>,
-    solver: ::mpc_runtime::qp::DenseQpSolver<T, 88usize, 80usize>,
+    solver: ::mpc_runtime::qp::SoftQpSolver<T, 88usize, 8usize, 80usize>,
     moves: [[T; 4usize]; 2usize],
     ubar: [T; 8usize],
     xbar: [[T; 5usize]; 21usize],
@@ -4327,7 +4327,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for AsrTrackerRti<T
     fn default() -> Self {
         let mut c = Self {
             qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
-            solver: ::mpc_runtime::qp::DenseQpSolver::default(),
+            solver: ::core::default::Default::default(),
             moves: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize],
             ubar: [<T as ::mpc_runtime::Real>::ZERO; 8usize],
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 21usize],
@@ -6501,7 +6501,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
     ) -> Result<AsrTrackerRtiStep<T>, ::mpc_runtime::mpc::SolveError> {
         use ::mpc_runtime::mpc::SolveError;
         Self::check(state, reference, params)?;
-        let warm = self.solver.solution().active;
+        let warm = self.solver.warm_start();
         for j in 0..2usize {
             let src = (j + 1).min(1usize);
             for i in 0..4usize {
@@ -6519,6 +6519,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
         };
         let mut iterations = 0;
         let mut qp_iterations = 0;
+        let mut qp_operations = 0;
         let mut step_length = <T as ::mpc_runtime::Real>::ONE;
         let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
         let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
@@ -6535,9 +6536,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
             if iterations == 1usize {
                 break;
             }
-            let solution = self
+            let solution = *self
                 .solver
                 .solve(&self.qp, ::mpc_runtime::qp::Start::Previous);
+            qp_operations += self.solver.operations();
             qp_iterations += solution.iterations;
             if let Some(e) = SolveError::from_qp(solution.status) {
                 if iterations == 0 {
@@ -6640,14 +6642,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
             status,
             max_row_violation,
             bound_projection,
-            operations: iterations * AsrTrackerRti::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(
-                    88usize,
-                    8usize,
-                    80usize,
-                    qp_iterations,
-                    false,
-                ),
+            operations: iterations * AsrTrackerRti::GENERATED_OPERATIONS + qp_operations,
         })
     }
 }

@@ -336,7 +336,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for DoubleIntegrato
     fn default() -> Self {
         let mut c = Self {
             qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
-            solver: ::mpc_runtime::qp::DenseQpSolver::default(),
+            solver: ::core::default::Default::default(),
             factor: ::mpc_runtime::qp::QpFactor::from_rows_of_l_inv(
                 DoubleIntegrator::FACTOR
                     .map(|row| row.map(<T as ::mpc_runtime::Real>::from_f64)),
@@ -1457,7 +1457,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
     ) -> Result<DoubleIntegratorStep<T>, ::mpc_runtime::mpc::SolveError> {
         use ::mpc_runtime::mpc::SolveError;
         Self::check(state, reference, params)?;
-        let warm = self.solver.solution().active;
+        let warm = self.solver.warm_start();
         for j in 0..4usize {
             let src = (j + 1).min(3usize);
             for i in 0..1usize {
@@ -1475,6 +1475,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
         };
         let mut iterations = 0;
         let mut qp_iterations = 0;
+        let mut qp_operations = 0;
         let mut step_length = <T as ::mpc_runtime::Real>::ONE;
         let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
         let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
@@ -1491,13 +1492,14 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
             if iterations == 1usize {
                 break;
             }
-            let solution = self
+            let solution = *self
                 .solver
                 .solve_factored(
                     &self.qp,
                     &self.factor,
                     ::mpc_runtime::qp::Start::Previous,
                 );
+            qp_operations += self.solver.operations();
             qp_iterations += solution.iterations;
             if let Some(e) = SolveError::from_qp(solution.status) {
                 if iterations == 0 {
@@ -1601,13 +1603,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
             max_row_violation,
             bound_projection,
             operations: iterations * DoubleIntegrator::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(
-                    4usize,
-                    4usize,
-                    0usize,
-                    qp_iterations,
-                    true,
-                ),
+                + qp_operations,
         })
     }
 }

@@ -8,7 +8,7 @@
 #[derive(Clone, Debug)]
 pub struct MassSpring<T = f64> {
     qp: ::mpc_runtime::qp::QpProblem<T, 48usize, 45usize>,
-    solver: ::mpc_runtime::qp::DenseQpSolver<T, 48usize, 45usize>,
+    solver: ::mpc_runtime::qp::SoftQpSolver<T, 48usize, 3usize, 45usize>,
     factor: ::mpc_runtime::qp::QpFactor<T, 48usize>,
     moves: [[T; 1usize]; 3usize],
     ubar: [T; 3usize],
@@ -2114,7 +2114,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for MassSpring<T> {
     fn default() -> Self {
         let mut c = Self {
             qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
-            solver: ::mpc_runtime::qp::DenseQpSolver::default(),
+            solver: ::core::default::Default::default(),
             factor: ::mpc_runtime::qp::QpFactor::from_rows_of_l_inv(
                 MassSpring::FACTOR
                     .map(|row| row.map(<T as ::mpc_runtime::Real>::from_f64)),
@@ -3514,7 +3514,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
     ) -> Result<MassSpringStep<T>, ::mpc_runtime::mpc::SolveError> {
         use ::mpc_runtime::mpc::SolveError;
         Self::check(state, reference, params)?;
-        let warm = self.solver.solution().active;
+        let warm = self.solver.warm_start();
         for j in 0..3usize {
             let src = (j + 1).min(2usize);
             for i in 0..1usize {
@@ -3532,6 +3532,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
         };
         let mut iterations = 0;
         let mut qp_iterations = 0;
+        let mut qp_operations = 0;
         let mut step_length = <T as ::mpc_runtime::Real>::ONE;
         let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
         let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
@@ -3548,13 +3549,14 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
             if iterations == 1usize {
                 break;
             }
-            let solution = self
+            let solution = *self
                 .solver
                 .solve_factored(
                     &self.qp,
                     &self.factor,
                     ::mpc_runtime::qp::Start::Previous,
                 );
+            qp_operations += self.solver.operations();
             qp_iterations += solution.iterations;
             if let Some(e) = SolveError::from_qp(solution.status) {
                 if iterations == 0 {
@@ -3657,14 +3659,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
             status,
             max_row_violation,
             bound_projection,
-            operations: iterations * MassSpring::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(
-                    48usize,
-                    3usize,
-                    45usize,
-                    qp_iterations,
-                    true,
-                ),
+            operations: iterations * MassSpring::GENERATED_OPERATIONS + qp_operations,
         })
     }
 }

@@ -8,7 +8,7 @@
 #[derive(Clone, Debug)]
 pub struct MassSpringDamper<T = f64> {
     qp: ::mpc_runtime::qp::QpProblem<T, 64usize, 60usize>,
-    solver: ::mpc_runtime::qp::DenseQpSolver<T, 64usize, 60usize>,
+    solver: ::mpc_runtime::qp::SoftQpSolver<T, 64usize, 4usize, 60usize>,
     factor: ::mpc_runtime::qp::QpFactor<T, 64usize>,
     moves: [[T; 1usize]; 4usize],
     ubar: [T; 4usize],
@@ -4624,7 +4624,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for MassSpringDampe
     fn default() -> Self {
         let mut c = Self {
             qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
-            solver: ::mpc_runtime::qp::DenseQpSolver::default(),
+            solver: ::core::default::Default::default(),
             factor: ::mpc_runtime::qp::QpFactor::from_rows_of_l_inv(
                 MassSpringDamper::FACTOR
                     .map(|row| row.map(<T as ::mpc_runtime::Real>::from_f64)),
@@ -6963,7 +6963,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
     ) -> Result<MassSpringDamperStep<T>, ::mpc_runtime::mpc::SolveError> {
         use ::mpc_runtime::mpc::SolveError;
         Self::check(state, reference, params)?;
-        let warm = self.solver.solution().active;
+        let warm = self.solver.warm_start();
         for j in 0..4usize {
             let src = (j + 1).min(3usize);
             for i in 0..1usize {
@@ -6981,6 +6981,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
         };
         let mut iterations = 0;
         let mut qp_iterations = 0;
+        let mut qp_operations = 0;
         let mut step_length = <T as ::mpc_runtime::Real>::ONE;
         let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
         let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
@@ -6997,13 +6998,14 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
             if iterations == 1usize {
                 break;
             }
-            let solution = self
+            let solution = *self
                 .solver
                 .solve_factored(
                     &self.qp,
                     &self.factor,
                     ::mpc_runtime::qp::Start::Previous,
                 );
+            qp_operations += self.solver.operations();
             qp_iterations += solution.iterations;
             if let Some(e) = SolveError::from_qp(solution.status) {
                 if iterations == 0 {
@@ -7107,13 +7109,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
             max_row_violation,
             bound_projection,
             operations: iterations * MassSpringDamper::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(
-                    64usize,
-                    4usize,
-                    60usize,
-                    qp_iterations,
-                    true,
-                ),
+                + qp_operations,
         })
     }
 }

@@ -737,7 +737,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for ObstacleUnicycl
     fn default() -> Self {
         let mut c = Self {
             qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
-            solver: ::mpc_runtime::qp::DenseQpSolver::default(),
+            solver: ::core::default::Default::default(),
             moves: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize],
             ubar: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
@@ -5575,7 +5575,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
     ) -> Result<ObstacleUnicycleStep<T>, ::mpc_runtime::mpc::SolveError> {
         use ::mpc_runtime::mpc::SolveError;
         Self::check(state, reference, params)?;
-        let warm = self.solver.solution().active;
+        let warm = self.solver.warm_start();
         for j in 0..3usize {
             let src = (j + 1).min(2usize);
             for i in 0..2usize {
@@ -5593,6 +5593,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
         };
         let mut iterations = 0;
         let mut qp_iterations = 0;
+        let mut qp_operations = 0;
         let mut step_length = <T as ::mpc_runtime::Real>::ONE;
         let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
         let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
@@ -5609,9 +5610,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
             if iterations == 200usize {
                 break;
             }
-            let solution = self
+            let solution = *self
                 .solver
                 .solve(&self.qp, ::mpc_runtime::qp::Start::Previous);
+            qp_operations += self.solver.operations();
             qp_iterations += solution.iterations;
             if let Some(e) = SolveError::from_qp(solution.status) {
                 if iterations == 0 {
@@ -5715,13 +5717,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
             max_row_violation,
             bound_projection,
             operations: iterations * ObstacleUnicycle::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(
-                    6usize,
-                    6usize,
-                    0usize,
-                    qp_iterations,
-                    false,
-                ),
+                + qp_operations,
         })
     }
 }

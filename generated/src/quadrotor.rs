@@ -8,7 +8,7 @@
 #[derive(Clone, Debug)]
 pub struct Quadrotor<T = f64> {
     qp: ::mpc_runtime::qp::QpProblem<T, 46usize, 40usize>,
-    solver: ::mpc_runtime::qp::DenseQpSolver<T, 46usize, 40usize>,
+    solver: ::mpc_runtime::qp::SoftQpSolver<T, 46usize, 6usize, 40usize>,
     moves: [[T; 2usize]; 3usize],
     ubar: [T; 6usize],
     xbar: [[T; 6usize]; 21usize],
@@ -1199,7 +1199,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for Quadrotor<T> {
     fn default() -> Self {
         let mut c = Self {
             qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
-            solver: ::mpc_runtime::qp::DenseQpSolver::default(),
+            solver: ::core::default::Default::default(),
             moves: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize],
             ubar: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 21usize],
@@ -3059,7 +3059,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
     ) -> Result<QuadrotorStep<T>, ::mpc_runtime::mpc::SolveError> {
         use ::mpc_runtime::mpc::SolveError;
         Self::check(state, reference, params)?;
-        let warm = self.solver.solution().active;
+        let warm = self.solver.warm_start();
         for j in 0..3usize {
             let src = (j + 1).min(2usize);
             for i in 0..2usize {
@@ -3077,6 +3077,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
         };
         let mut iterations = 0;
         let mut qp_iterations = 0;
+        let mut qp_operations = 0;
         let mut step_length = <T as ::mpc_runtime::Real>::ONE;
         let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
         let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
@@ -3093,9 +3094,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
             if iterations == 1usize {
                 break;
             }
-            let solution = self
+            let solution = *self
                 .solver
                 .solve(&self.qp, ::mpc_runtime::qp::Start::Previous);
+            qp_operations += self.solver.operations();
             qp_iterations += solution.iterations;
             if let Some(e) = SolveError::from_qp(solution.status) {
                 if iterations == 0 {
@@ -3198,14 +3200,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
             status,
             max_row_violation,
             bound_projection,
-            operations: iterations * Quadrotor::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(
-                    46usize,
-                    6usize,
-                    40usize,
-                    qp_iterations,
-                    false,
-                ),
+            operations: iterations * Quadrotor::GENERATED_OPERATIONS + qp_operations,
         })
     }
 }

@@ -448,7 +448,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for RateLimited<T> 
     fn default() -> Self {
         let mut c = Self {
             qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
-            solver: ::mpc_runtime::qp::DenseQpSolver::default(),
+            solver: ::core::default::Default::default(),
             factor: ::mpc_runtime::qp::QpFactor::from_rows_of_l_inv(
                 RateLimited::FACTOR
                     .map(|row| row.map(<T as ::mpc_runtime::Real>::from_f64)),
@@ -1900,7 +1900,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
     ) -> Result<RateLimitedStep<T>, ::mpc_runtime::mpc::SolveError> {
         use ::mpc_runtime::mpc::SolveError;
         Self::check(state, reference, params)?;
-        let warm = self.solver.solution().active;
+        let warm = self.solver.warm_start();
         for j in 0..4usize {
             let src = (j + 1).min(3usize);
             for i in 0..2usize {
@@ -1918,6 +1918,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
         };
         let mut iterations = 0;
         let mut qp_iterations = 0;
+        let mut qp_operations = 0;
         let mut step_length = <T as ::mpc_runtime::Real>::ONE;
         let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
         let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
@@ -1934,13 +1935,14 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
             if iterations == 1usize {
                 break;
             }
-            let solution = self
+            let solution = *self
                 .solver
                 .solve_factored(
                     &self.qp,
                     &self.factor,
                     ::mpc_runtime::qp::Start::Previous,
                 );
+            qp_operations += self.solver.operations();
             qp_iterations += solution.iterations;
             if let Some(e) = SolveError::from_qp(solution.status) {
                 if iterations == 0 {
@@ -2043,14 +2045,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
             status,
             max_row_violation,
             bound_projection,
-            operations: iterations * RateLimited::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(
-                    8usize,
-                    8usize,
-                    6usize,
-                    qp_iterations,
-                    true,
-                ),
+            operations: iterations * RateLimited::GENERATED_OPERATIONS + qp_operations,
         })
     }
 }

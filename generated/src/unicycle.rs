@@ -571,7 +571,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for Unicycle<T> {
     fn default() -> Self {
         let mut c = Self {
             qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
-            solver: ::mpc_runtime::qp::DenseQpSolver::default(),
+            solver: ::core::default::Default::default(),
             moves: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize],
             ubar: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
@@ -3581,7 +3581,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
     ) -> Result<UnicycleStep<T>, ::mpc_runtime::mpc::SolveError> {
         use ::mpc_runtime::mpc::SolveError;
         Self::check(state, reference, params)?;
-        let warm = self.solver.solution().active;
+        let warm = self.solver.warm_start();
         for j in 0..3usize {
             let src = (j + 1).min(2usize);
             for i in 0..2usize {
@@ -3599,6 +3599,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
         };
         let mut iterations = 0;
         let mut qp_iterations = 0;
+        let mut qp_operations = 0;
         let mut step_length = <T as ::mpc_runtime::Real>::ONE;
         let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
         let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
@@ -3615,9 +3616,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
             if iterations == 1usize {
                 break;
             }
-            let solution = self
+            let solution = *self
                 .solver
                 .solve(&self.qp, ::mpc_runtime::qp::Start::Previous);
+            qp_operations += self.solver.operations();
             qp_iterations += solution.iterations;
             if let Some(e) = SolveError::from_qp(solution.status) {
                 if iterations == 0 {
@@ -3720,14 +3722,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
             status,
             max_row_violation,
             bound_projection,
-            operations: iterations * Unicycle::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(
-                    6usize,
-                    6usize,
-                    0usize,
-                    qp_iterations,
-                    false,
-                ),
+            operations: iterations * Unicycle::GENERATED_OPERATIONS + qp_operations,
         })
     }
 }
@@ -4375,7 +4370,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for UnicycleLooped<
     fn default() -> Self {
         let mut c = Self {
             qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
-            solver: ::mpc_runtime::qp::DenseQpSolver::default(),
+            solver: ::core::default::Default::default(),
             moves: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize],
             ubar: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
@@ -5565,7 +5560,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
     ) -> Result<UnicycleLoopedStep<T>, ::mpc_runtime::mpc::SolveError> {
         use ::mpc_runtime::mpc::SolveError;
         Self::check(state, reference, params)?;
-        let warm = self.solver.solution().active;
+        let warm = self.solver.warm_start();
         for j in 0..3usize {
             let src = (j + 1).min(2usize);
             for i in 0..2usize {
@@ -5583,6 +5578,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
         };
         let mut iterations = 0;
         let mut qp_iterations = 0;
+        let mut qp_operations = 0;
         let mut step_length = <T as ::mpc_runtime::Real>::ONE;
         let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
         let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
@@ -5599,9 +5595,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
             if iterations == 1usize {
                 break;
             }
-            let solution = self
+            let solution = *self
                 .solver
                 .solve(&self.qp, ::mpc_runtime::qp::Start::Previous);
+            qp_operations += self.solver.operations();
             qp_iterations += solution.iterations;
             if let Some(e) = SolveError::from_qp(solution.status) {
                 if iterations == 0 {
@@ -5704,14 +5701,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
             status,
             max_row_violation,
             bound_projection,
-            operations: iterations * UnicycleLooped::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(
-                    6usize,
-                    6usize,
-                    0usize,
-                    qp_iterations,
-                    false,
-                ),
+            operations: iterations * UnicycleLooped::GENERATED_OPERATIONS + qp_operations,
         })
     }
 }

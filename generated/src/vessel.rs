@@ -9,7 +9,7 @@
 #[derive(Clone, Debug)]
 pub struct Vessel<T = f64> {
     qp: ::mpc_runtime::qp::QpProblem<T, 56usize, 50usize>,
-    solver: ::mpc_runtime::qp::DenseQpSolver<T, 56usize, 50usize>,
+    solver: ::mpc_runtime::qp::SoftQpSolver<T, 56usize, 6usize, 50usize>,
     moves: [[T; 2usize]; 3usize],
     ubar: [T; 6usize],
     xbar: [[T; 6usize]; 26usize],
@@ -2989,7 +2989,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for Vessel<T> {
     fn default() -> Self {
         let mut c = Self {
             qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
-            solver: ::mpc_runtime::qp::DenseQpSolver::default(),
+            solver: ::core::default::Default::default(),
             moves: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize],
             ubar: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 26usize],
@@ -4700,7 +4700,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
     ) -> Result<VesselStep<T>, ::mpc_runtime::mpc::SolveError> {
         use ::mpc_runtime::mpc::SolveError;
         Self::check(state, reference, params)?;
-        let warm = self.solver.solution().active;
+        let warm = self.solver.warm_start();
         for j in 0..3usize {
             let src = (j + 1).min(2usize);
             for i in 0..2usize {
@@ -4718,6 +4718,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
         };
         let mut iterations = 0;
         let mut qp_iterations = 0;
+        let mut qp_operations = 0;
         let mut step_length = <T as ::mpc_runtime::Real>::ONE;
         let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
         let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
@@ -4734,9 +4735,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
             if iterations == 1usize {
                 break;
             }
-            let solution = self
+            let solution = *self
                 .solver
                 .solve(&self.qp, ::mpc_runtime::qp::Start::Previous);
+            qp_operations += self.solver.operations();
             qp_iterations += solution.iterations;
             if let Some(e) = SolveError::from_qp(solution.status) {
                 if iterations == 0 {
@@ -4839,14 +4841,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
             status,
             max_row_violation,
             bound_projection,
-            operations: iterations * Vessel::GENERATED_OPERATIONS
-                + ::mpc_runtime::qp::operations(
-                    56usize,
-                    6usize,
-                    50usize,
-                    qp_iterations,
-                    false,
-                ),
+            operations: iterations * Vessel::GENERATED_OPERATIONS + qp_operations,
         })
     }
 }

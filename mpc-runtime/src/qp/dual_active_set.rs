@@ -49,6 +49,8 @@ pub struct DenseQpSolver<T, const N: usize, const M: usize> {
     passed: ActiveSet<N, M>,
     passed_any: bool,
     solution: QpSolution<T, N, M>,
+    /// The estimated arithmetic of the last solve.
+    operations: usize,
 }
 
 impl<T: Real, const N: usize, const M: usize> Default for DenseQpSolver<T, N, M> {
@@ -76,12 +78,25 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
             passed: ActiveSet::default(),
             passed_any: false,
             solution: QpSolution::empty(QpStatus::Solved),
+            operations: 0,
         }
     }
 
     /// The result of the last solve.
     pub fn solution(&self) -> &QpSolution<T, N, M> {
         &self.solution
+    }
+
+    /// The estimated arithmetic of the last solve ([`super::operations`], the Hessian
+    /// taken as dense).
+    pub fn operations(&self) -> usize {
+        self.operations
+    }
+
+    /// The working set `Start::Previous` starts from, as
+    /// [`DenseQpSolver::restore_warm_start`] takes it.
+    pub fn warm_start(&self) -> ActiveSet<N, M> {
+        self.solution.active
     }
 
     /// Makes `set` the working set `Start::Previous` starts from (a controller puts back
@@ -102,6 +117,8 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
         start: Start<'_, N, M>,
     ) -> &QpSolution<T, N, M> {
         let warm = self.warm_set(start);
+        // A problem refused before the iterations reports none.
+        self.iterations = 0;
         let status = match qp.check() {
             Err(status) => status,
             Ok(()) => match factorise_into(&qp.h, &mut self.jc) {
@@ -109,7 +126,9 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
                 Ok(()) => self.run(qp, warm.as_ref()),
             },
         };
-        self.finish(qp, status)
+        self.finish(qp, status);
+        self.operations = super::operations(N, N, M, self.iterations, false);
+        &self.solution
     }
 
     /// Solves `qp` with a factor of its Hessian computed earlier (`H` unchanged since).
@@ -120,6 +139,8 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
         start: Start<'_, N, M>,
     ) -> &QpSolution<T, N, M> {
         let warm = self.warm_set(start);
+        // A problem refused before the iterations reports none.
+        self.iterations = 0;
         let status = match qp.check() {
             Err(status) => status,
             Ok(()) => {
@@ -127,7 +148,9 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
                 self.run(qp, warm.as_ref())
             }
         };
-        self.finish(qp, status)
+        self.finish(qp, status);
+        self.operations = super::operations(N, N, M, self.iterations, true);
+        &self.solution
     }
 
     fn warm_set(&self, start: Start<'_, N, M>) -> Option<ActiveSet<N, M>> {

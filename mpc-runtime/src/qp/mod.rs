@@ -26,10 +26,12 @@
 mod dual_active_set;
 mod factor;
 mod problem;
+mod soft_first;
 
 pub use dual_active_set::DenseQpSolver;
 pub use factor::QpFactor;
 pub use problem::{ActiveSet, QpProblem, QpSettings, QpSolution, QpStatus, Side, Start};
+pub use soft_first::{SoftQpSolver, SoftWarmStart};
 
 /// An estimate of the arithmetic operations of one solve of `n` variables and `m` rows
 /// taking `iterations` working-set changes, the Hessian dense in its leading `dense`

@@ -549,6 +549,13 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
         });
     }
 
+    // With soft bounds, the solver that tries their rows without the slacks first.
+    let solver_type = if nsoft > 0 {
+        quote!(#rt::qp::SoftQpSolver<T, #n, #nuc, #m>)
+    } else {
+        quote!(#rt::qp::DenseQpSolver<T, #n, #m>)
+    };
+
     // The constant factor of mode `qp`.
     let (factor_field, factor_init, factor_const, qp_solve) = match &cond.hessian {
         Some(hm) => {
@@ -764,7 +771,6 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
     let condense = &cond.per_solve;
     let generated_ops = np * per_stage_model_ops + cond.operations + np * f.step.operations;
     let last_move = nc - 1;
-    let factored = cond.hessian.is_some();
     let loop_note = if unroll {
         "unrolled"
     } else {
@@ -803,7 +809,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
     };
     let fields = quote! {
         qp: #rt::qp::QpProblem<T, #n, #m>,
-        solver: #rt::qp::DenseQpSolver<T, #n, #m>,
+        solver: #solver_type,
         #factor_field
         moves: [[T; #nu]; #nc],
         ubar: [T; #nuc],
@@ -871,7 +877,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
             fn default() -> Self {
                 let mut c = Self {
                     qp: #rt::qp::QpProblem::unconstrained(),
-                    solver: #rt::qp::DenseQpSolver::default(),
+                    solver: ::core::default::Default::default(),
                     #factor_init
                     moves: [[#zero; #nu]; #nc],
                     ubar: [#zero; #nuc],
@@ -1070,7 +1076,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 use #rt::mpc::SolveError;
                 Self::check(state, reference, params)?;
                 // The warm start a failed step puts back.
-                let warm = self.solver.solution().active;
+                let warm = self.solver.warm_start();
                 // Nominal moves: the previous ones shifted by a stage, the last held.
                 for j in 0..#nc {
                     let src = (j + 1).min(#last_move);
@@ -1085,6 +1091,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 let mut merit = if #line_search { Self::objective(state, &to_moves(&self.ubar), reference, params) } else { #zero };
                 let mut iterations = 0;
                 let mut qp_iterations = 0;
+                let mut qp_operations = 0;
                 let mut step_length = <T as #real>::ONE;
                 let mut max_row_violation = #zero;
                 let mut kkt = #inf;
@@ -1101,7 +1108,8 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                     if iterations == #max_iter {
                         break;
                     }
-                    let solution = #qp_solve;
+                    let solution = *#qp_solve;
+                    qp_operations += self.solver.operations();
                     qp_iterations += solution.iterations;
                     if let Some(e) = SolveError::from_qp(solution.status) {
                         if iterations == 0 {
@@ -1196,7 +1204,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                     max_row_violation,
                     bound_projection,
                     operations: iterations * #name::GENERATED_OPERATIONS
-                        + #rt::qp::operations(#n, #nuc, #m, qp_iterations, #factored),
+                        + qp_operations,
                 })
             }
         }
