@@ -2256,17 +2256,17 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
         let mut stat = <T as ::mpc_runtime::Real>::ZERO;
         let mut compl = <T as ::mpc_runtime::Real>::ZERO;
         let mut primal = <T as ::mpc_runtime::Real>::ZERO;
+        let mut residual: [T; 2usize] = ::core::array::from_fn(|i| {
+            hz[i] + self.qp.g[i] + y_bounds[i]
+        });
+        self.qp.add_rows_transpose_times(y_rows, &mut residual);
         for i in 0..2usize {
             let gi = hz[i] + self.qp.g[i];
             grad_norm = ::mpc_runtime::Real::max(
                 grad_norm,
                 ::mpc_runtime::Real::abs(gi),
             );
-            let mut si = gi + y_bounds[i];
-            for r in 0..0usize {
-                si += self.qp.a[r][i] * y_rows[r];
-            }
-            stat = ::mpc_runtime::Real::max(stat, ::mpc_runtime::Real::abs(si));
+            stat = ::mpc_runtime::Real::max(stat, ::mpc_runtime::Real::abs(residual[i]));
             let (lb, ub, y) = (self.qp.lb[i], self.qp.ub[i], y_bounds[i]);
             if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(ub)
             {
@@ -2295,11 +2295,8 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
                 ::mpc_runtime::Real::max(lb - z[i], z[i] - ub),
             );
         }
-        let mut values = [<T as ::mpc_runtime::Real>::ZERO; 0usize];
+        let values = self.qp.rows_times(z);
         for r in 0..0usize {
-            for i in 0..2usize {
-                values[r] += self.qp.a[r][i] * z[i];
-            }
             let (lo, hi, y, v) = (self.qp.lba[r], self.qp.uba[r], y_rows[r], values[r]);
             if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(hi)
             {

@@ -13,6 +13,9 @@ use crate::real::Real;
 /// output (the caller checks).
 pub fn clip_psd<T: Real, const N: usize, const L: usize>(packed: &[T; L]) -> [T; L] {
     debug_assert_eq!(L, N * (N + 1) / 2, "a packed lower triangle");
+    if N == 2 {
+        return clip_psd_2(packed);
+    }
     let mut a = [[T::ZERO; N]; N];
     let mut k = 0;
     for i in 0..N {
@@ -87,5 +90,37 @@ pub fn clip_psd<T: Real, const N: usize, const L: usize>(packed: &[T; L]) -> [T;
             k += 1;
         }
     }
+    out
+}
+
+/// [`clip_psd`] for `N = 2` (an obstacle's position), in closed form: as given when already
+/// semidefinite (non-negative diagonal and determinant), else the one Jacobi rotation that
+/// diagonalises it and the non-negative eigenvalue's part.
+fn clip_psd_2<T: Real, const L: usize>(packed: &[T; L]) -> [T; L] {
+    let (a, b, c) = (packed[0], packed[1], packed[2]);
+    if a >= T::ZERO && c >= T::ZERO && a * c >= b * b {
+        return *packed;
+    }
+    let mut out = [T::ZERO; L];
+    if b == T::ZERO {
+        (out[0], out[2]) = (a.max(T::ZERO), c.max(T::ZERO));
+        // NaN stays NaN (the caller checks).
+        if a.is_nan() || c.is_nan() {
+            (out[0], out[2]) = (a, c);
+        }
+        return out;
+    }
+    // The rotation that zeroes b: t = tan(angle), the smaller root; eigenvalues
+    // a - t b (vector (cs, -sn)) and c + t b (vector (sn, cs)).
+    let two = T::ONE + T::ONE;
+    let theta = (c - a) / (two * b);
+    let sign = if theta >= T::ZERO { T::ONE } else { -T::ONE };
+    let t = sign / (theta.abs() + (theta * theta + T::ONE).sqrt());
+    let cs = T::ONE / (t * t + T::ONE).sqrt();
+    let sn = t * cs;
+    let (d0, d1) = ((a - t * b).max(T::ZERO), (c + t * b).max(T::ZERO));
+    out[0] = cs * cs * d0 + sn * sn * d1;
+    out[1] = cs * sn * (d1 - d0);
+    out[2] = sn * sn * d0 + cs * cs * d1;
     out
 }

@@ -384,3 +384,47 @@ proptest! {
         }
     }
 }
+
+/// The semidefinite part of a symmetric matrix against nalgebra's eigendecomposition: the
+/// closed form for 2 x 2 (semidefinite, indefinite, negative, diagonal) and the Jacobi
+/// sweeps for 3 x 3.
+#[test]
+fn semidefinite_parts_match_an_eigendecomposition() {
+    use mpc_runtime::psd::clip_psd;
+    use nalgebra::DMatrix;
+    fn expected(a: &DMatrix<f64>) -> DMatrix<f64> {
+        let eig = a.clone().symmetric_eigen();
+        &eig.eigenvectors
+            * DMatrix::from_diagonal(&eig.eigenvalues.map(|l| l.max(0.0)))
+            * eig.eigenvectors.transpose()
+    }
+    fn check<const N: usize, const L: usize>(values: &[f64]) -> f64 {
+        let a = DMatrix::from_fn(N, N, |i, j| {
+            let (i, j) = (i.max(j), i.min(j));
+            values[i * (i + 1) / 2 + j]
+        });
+        let packed: [f64; L] = std::array::from_fn(|k| values[k]);
+        let got = clip_psd::<f64, N, L>(&packed);
+        let want = expected(&a);
+        let scale = 1.0 + a.abs().max();
+        let mut k = 0;
+        let mut worst = 0.0f64;
+        for i in 0..N {
+            for j in 0..=i {
+                worst = worst.max((got[k] - want[(i, j)]).abs() / scale);
+                k += 1;
+            }
+        }
+        worst
+    }
+    let mut runner = TestRunner::new(config::cases(2000));
+    let value = prop_oneof![4 => -5.0..5.0f64, 1 => Just(0.0), 1 => -1e-6..1e-6f64];
+    runner
+        .run(&prop::collection::vec(value, 6), |v| {
+            let (two, three) = (check::<2, 3>(&v), check::<3, 6>(&v));
+            prop_assert!(two <= 1e-12, "2 x 2 {v:?}: {two:e}");
+            prop_assert!(three <= 1e-12, "3 x 3 {v:?}: {three:e}");
+            Ok(())
+        })
+        .unwrap();
+}

@@ -424,3 +424,95 @@ fn mpc_shaped_qps_agree_with_clarabel() {
         }
     }
 }
+
+/// A random QP with soft rows as the generated controllers build it: `K` = 4 moves in a
+/// box, 6 rows each with its own slack (an upper side `a'z - s <= ub` or a lower side
+/// `a'z + s >= lb`), the slacks' l1 weights from 0.01 to 100 so that some must give.
+fn soft_qp(seed: u64) -> QpProblem<f64, 10, 6> {
+    use mpc_runtime::mpc::SOFT_L2_PER_L1;
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let log10_cond = rng.random_range(0.0..3.0);
+    let h = mpc_tests::qp_cases::random_hessian(&mut rng, 4, log10_cond);
+    let mut qp = QpProblem::<f64, 10, 6>::unconstrained();
+    for i in 0..4 {
+        for j in 0..4 {
+            qp.h[i][j] = h[(i, j)];
+        }
+        qp.g[i] = rng.random_range(-3.0..3.0);
+        let width = rng.random_range(0.5..2.0);
+        (qp.lb[i], qp.ub[i]) = (-width, width);
+    }
+    for r in 0..6 {
+        let s = 4 + r;
+        let w = 10f64.powf(rng.random_range(-2.0..2.0));
+        qp.h[s][s] = 2.0 * w * SOFT_L2_PER_L1;
+        qp.g[s] = w;
+        qp.lb[s] = 0.0;
+        for j in 0..4 {
+            qp.a[r][j] = rng.random_range(-1.0..1.0);
+        }
+        // Mostly loose limits, sometimes tight ones.
+        let margin = rng.random_range(-0.5..2.5);
+        if rng.random::<bool>() {
+            qp.a[r][s] = -1.0;
+            qp.uba[r] = margin;
+        } else {
+            qp.a[r][s] = 1.0;
+            qp.lba[r] = -margin;
+        }
+    }
+    qp
+}
+
+/// The soft-row solver gives the full solver's answer, whether it answered without the
+/// slacks (every row's multiplier within its weight) or had to solve the full problem,
+/// factorising or with a given factor, cold and warm from the previous case; both ways
+/// occur.
+#[test]
+fn soft_rows_without_slacks_match_the_full_solve() {
+    use mpc_runtime::qp::SoftQpSolver;
+    let mut soft = SoftQpSolver::<f64, 10, 4, 6>::default();
+    let mut soft_factored = SoftQpSolver::<f64, 10, 4, 6>::default();
+    let (mut without, mut with, mut worst) = (0, 0, 0.0f64);
+    for seed in 0..2000 {
+        let qp = soft_qp(seed);
+        let full = *DenseQpSolver::<f64, 10, 6>::default().solve(&qp, Start::Cold);
+        assert_eq!(full.status, QpStatus::Solved, "case {seed}");
+        let start = if seed % 2 == 0 {
+            Start::Cold
+        } else {
+            Start::Previous
+        };
+        let factor = QpFactor::new(&qp.h).unwrap();
+        let answers = [
+            (*soft.solve(&qp, start), soft.without_slacks()),
+            (
+                *soft_factored.solve_factored(&qp, &factor, start),
+                soft_factored.without_slacks(),
+            ),
+        ];
+        for (s, without_slacks) in answers {
+            assert_eq!(s.status, QpStatus::Solved, "case {seed}");
+            let gap = rel_inf(&s.z, &full.z);
+            worst = worst.max(gap);
+            assert!(gap <= 1e-8, "case {seed}: gap {gap:e}");
+            assert!(rel(s.objective, full.objective) <= 1e-10, "case {seed}");
+            assert!(rel_inf(&s.y_rows, &full.y_rows) <= 1e-6, "case {seed}");
+            assert!(rel_inf(&s.y_bounds, &full.y_bounds) <= 1e-6, "case {seed}");
+            if without_slacks {
+                without += 1;
+                assert!(s.z[4..].iter().all(|v| *v == 0.0));
+            } else {
+                with += 1;
+            }
+        }
+    }
+    eprintln!(
+        "soft rows: {without} answered without the slacks, {with} with; worst gap {worst:.1e}"
+    );
+    assert!(
+        without >= 1000 && with >= 1000,
+        "{without} without, {with} with"
+    );
+}

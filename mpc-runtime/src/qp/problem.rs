@@ -61,14 +61,51 @@ impl<T: Real, const N: usize, const M: usize> QpProblem<T, N, M> {
         if c < N { z[c] } else { dot(&self.a[c - N], z) }
     }
 
-    /// `H z`.
+    /// `H z` (`H` stored whole and symmetric), column by column over the non-zero entries of
+    /// `z`: a soft QP's slacks are mostly zero.
     #[inline]
     pub fn hessian_times(&self, z: &[T; N]) -> [T; N] {
         let mut out = [T::ZERO; N];
-        for (o, row) in out.iter_mut().zip(self.h.iter()) {
-            *o = dot(row, z);
+        for (row, zj) in self.h.iter().zip(z.iter()) {
+            if *zj == T::ZERO {
+                continue;
+            }
+            for (o, h) in out.iter_mut().zip(row.iter()) {
+                *o += *h * *zj;
+            }
         }
         out
+    }
+
+    /// `A z`, over the non-zero entries of `z`.
+    pub fn rows_times(&self, z: &[T; N]) -> [T; M] {
+        let mut nonzero = [0usize; N];
+        let mut count = 0;
+        for (i, zi) in z.iter().enumerate() {
+            if *zi != T::ZERO {
+                nonzero[count] = i;
+                count += 1;
+            }
+        }
+        let mut out = [T::ZERO; M];
+        for (o, row) in out.iter_mut().zip(self.a.iter()) {
+            for &i in &nonzero[..count] {
+                *o += row[i] * z[i];
+            }
+        }
+        out
+    }
+
+    /// `acc + A' y`, row by row over the non-zero entries of `y` (inactive rows have none).
+    pub fn add_rows_transpose_times(&self, y: &[T; M], acc: &mut [T; N]) {
+        for (row, yr) in self.a.iter().zip(y.iter()) {
+            if *yr == T::ZERO {
+                continue;
+            }
+            for (o, a) in acc.iter_mut().zip(row.iter()) {
+                *o += *a * *yr;
+            }
+        }
     }
 
     /// The objective `1/2 z'Hz + g'z`.

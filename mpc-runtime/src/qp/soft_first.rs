@@ -185,7 +185,14 @@ impl<T: Real, const N: usize, const K: usize, const M: usize> SoftQpSolver<T, N,
     ) -> Option<QpSolution<T, N, M>> {
         let mut z = [T::ZERO; N];
         z[..K].copy_from_slice(&reduced.z);
-        let hz = qp.hessian_times(&z);
+        // The slacks' reduced costs `(Hz + g + A'y)_s`, over the moves and the active rows.
+        let mut cost = qp.g;
+        for (c, row) in cost.iter_mut().zip(qp.h.iter()).skip(K) {
+            for (h, zk) in row[..K].iter().zip(reduced.z.iter()) {
+                *c += *h * *zk;
+            }
+        }
+        qp.add_rows_transpose_times(&reduced.y_rows, &mut cost);
         let mut y_bounds = [T::ZERO; N];
         y_bounds[..K].copy_from_slice(&reduced.y_bounds);
         let mut active = ActiveSet::default();
@@ -196,13 +203,8 @@ impl<T: Real, const N: usize, const K: usize, const M: usize> SoftQpSolver<T, N,
             if qp.lb[s] != T::ZERO || qp.ub[s] != T::INFINITY {
                 return None;
             }
-            let mut cost = hz[s] + qp.g[s];
-            let mut scale = qp.g[s].abs();
-            for (row, y) in qp.a.iter().zip(reduced.y_rows.iter()) {
-                cost += row[s] * *y;
-                scale += (row[s] * *y).abs();
-            }
-            if cost.is_nan() || cost < -tol * (T::ONE + scale) {
+            let cost = cost[s];
+            if cost.is_nan() || cost < -tol * (T::ONE + qp.g[s].abs()) {
                 return None;
             }
             // The slack at its lower bound, its multiplier (negative there) closing the
@@ -216,9 +218,11 @@ impl<T: Real, const N: usize, const K: usize, const M: usize> SoftQpSolver<T, N,
             y_bounds,
             y_rows: reduced.y_rows,
             active,
-            objective: qp.objective(&z),
+            // With the slacks at zero, the full problem's objective and row values are the
+            // reduced one's.
+            objective: reduced.objective,
             iterations: reduced.iterations,
-            max_row_violation: qp.max_row_violation(&z),
+            max_row_violation: reduced.max_row_violation,
         })
     }
 }

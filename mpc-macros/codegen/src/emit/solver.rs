@@ -998,24 +998,19 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 let mut stat = #zero;
                 let mut compl = #zero;
                 let mut primal = #zero;
+                let mut residual: [T; #n] = ::core::array::from_fn(|i| hz[i] + self.qp.g[i] + y_bounds[i]);
+                self.qp.add_rows_transpose_times(y_rows, &mut residual);
                 for i in 0..#n {
                     let gi = hz[i] + self.qp.g[i];
                     grad_norm = #real::max(grad_norm, #real::abs(gi));
-                    let mut si = gi + y_bounds[i];
-                    for r in 0..#m {
-                        si += self.qp.a[r][i] * y_rows[r];
-                    }
-                    stat = #real::max(stat, #real::abs(si));
+                    stat = #real::max(stat, #real::abs(residual[i]));
                     let (lb, ub, y) = (self.qp.lb[i], self.qp.ub[i], y_bounds[i]);
                     if y > #zero && #real::is_finite(ub) { compl = #real::max(compl, y * #real::max(ub - z[i], #zero)); }
                     if y < #zero && #real::is_finite(lb) { compl = #real::max(compl, -y * #real::max(z[i] - lb, #zero)); }
                     primal = #real::max(primal, #real::max(lb - z[i], z[i] - ub));
                 }
-                let mut values = [#zero; #m];
+                let values = self.qp.rows_times(z);
                 for r in 0..#m {
-                    for i in 0..#n {
-                        values[r] += self.qp.a[r][i] * z[i];
-                    }
                     let (lo, hi, y, v) = (self.qp.lba[r], self.qp.uba[r], y_rows[r], values[r]);
                     if y > #zero && #real::is_finite(hi) { compl = #real::max(compl, y * #real::max(hi - v, #zero)); }
                     if y < #zero && #real::is_finite(lo) { compl = #real::max(compl, -y * #real::max(v - lo, #zero)); }
