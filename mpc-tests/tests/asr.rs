@@ -587,3 +587,36 @@ fn runs_are_bit_identical_across_threads() {
     }
     assert_eq!(a, b);
 }
+
+/// The re-planner's reference heading in a current: the velocity through the water at the
+/// crab angle plus the current points along the path, at the speed over ground reported;
+/// in still water it is the path's own heading and the surge speed.
+#[test]
+fn crab_angle_holds_the_path_in_a_current() {
+    use asr_models::two_layer::{MAX_CRAB, crab};
+    assert_eq!(crab(0.3, 0.15, [0.0, 0.0]), (0.3, 0.15));
+    for (heading, current) in [
+        (0.0, [0.0, 0.05]),
+        (1.2, [0.03, -0.04]),
+        (-2.5, [-0.05, 0.01]),
+        (0.7, [0.04, 0.04]),
+    ] {
+        let (aim, ground) = crab(heading, 0.15, current);
+        let v = [0.15 * aim.cos() + current[0], 0.15 * aim.sin() + current[1]];
+        let (tangent, normal) = (
+            [heading.cos(), heading.sin()],
+            [-heading.sin(), heading.cos()],
+        );
+        let across = v[0] * normal[0] + v[1] * normal[1];
+        let along = v[0] * tangent[0] + v[1] * tangent[1];
+        assert!(
+            across.abs() <= 1e-15,
+            "{heading} {current:?}: across {across}"
+        );
+        assert!((along - ground).abs() <= 1e-15, "{heading} {current:?}");
+        assert!((aim - heading).abs() <= MAX_CRAB);
+    }
+    // A current across the path faster than the robot: the largest crab angle, still onward.
+    let (aim, ground) = crab(0.0, 0.15, [0.0, -0.5]);
+    assert!((aim - MAX_CRAB).abs() <= 1e-15 && ground > 0.0);
+}
