@@ -14,7 +14,7 @@
 //! Each generated group writes the mean operation count of its solves beside criterion's
 //! estimates (`target/criterion/<group>/operations.json`) for `scripts/bench_table.py`.
 
-use std::cell::RefCell;
+use std::cell::{Cell, RefCell};
 use std::hint::black_box;
 
 use asr_models::controllers::*;
@@ -92,15 +92,25 @@ fn tracker_step(c: &mut Criterion) {
     g.finish();
 }
 
-/// The replayed re-planner solve `p` by PANOC from the shifted moves: its moves.
-fn panoc(p: &Period, gradient_of: &RefCell<AsrReplanner>, cache: &mut PANOCCache) -> [f64; 2] {
+/// The replayed re-planner solve `p` by PANOC from the shifted moves: its moves. `calls`
+/// counts its objective and gradient evaluations.
+fn panoc(
+    p: &Period,
+    gradient_of: &RefCell<AsrReplanner>,
+    cache: &mut PANOCCache,
+    calls: &Cell<[usize; 2]>,
+) -> [f64; 2] {
     let r = &p.replan;
     let to_moves = |u: &[f64]| [[u[0]], [u[1]]];
     let cost = |u: &[f64], c: &mut f64| {
+        let [costs, gradients] = calls.get();
+        calls.set([costs + 1, gradients]);
         *c = AsrReplanner::objective(&r.state, &to_moves(u), &r.reference, &r.params);
         Ok(())
     };
     let gradient = |u: &[f64], g: &mut [f64]| {
+        let [costs, gradients] = calls.get();
+        calls.set([costs, gradients + 1]);
         let d = gradient_of
             .borrow_mut()
             .objective_gradient(&r.state, &to_moves(u), &r.reference, &r.params)
@@ -134,13 +144,14 @@ fn replanner_step(c: &mut Criterion) {
             / n,
     );
     let gradient_of = RefCell::new(AsrReplanner::new());
+    let calls = Cell::new([0usize; 2]);
     // The loosest tolerance at which PANOC reaches the generated optimum on every solve.
     let worst_at = |tolerance: f64| {
         let mut cache = PANOCCache::new(AsrReplanner::MOVES, tolerance, 5);
         periods
             .iter()
             .map(|p| {
-                let u = panoc(p, &gradient_of, &mut cache);
+                let u = panoc(p, &gradient_of, &mut cache, &calls);
                 let m = p.replan.step.moves;
                 (u[0] - m[0].r).abs().max((u[1] - m[1].r).abs())
             })
@@ -151,8 +162,18 @@ fn replanner_step(c: &mut Criterion) {
         .map(|t| (*t, worst_at(*t)))
         .find(|(_, worst)| *worst <= 1e-6)
         .expect("PANOC reaches the generated optimum at some tolerance");
+    // The evaluations each method makes per solve: PANOC's objectives and gradients (a
+    // gradient is one linearisation), the SQP's linearisations (one per iteration and one
+    // to start).
+    calls.set([0; 2]);
+    worst_at(tolerance);
+    let [costs, gradients] = calls.get();
+    let linearisations: usize = periods.iter().map(|p| p.replan.step.iterations + 1).sum();
     eprintln!(
-        "replanner_step: PANOC at tolerance {tolerance:e}, worst distance to the generated answer {worst:.1e}"
+        "replanner_step: PANOC at tolerance {tolerance:e}, worst distance to the generated answer {worst:.1e}; per solve PANOC {:.1} objectives and {:.1} gradients, the SQP {:.1} linearisations",
+        costs as f64 / n,
+        gradients as f64 / n,
+        linearisations as f64 / n
     );
     let mut cache = PANOCCache::new(AsrReplanner::MOVES, tolerance, 5);
     let mut g = c.benchmark_group("replanner_step");
@@ -175,7 +196,7 @@ fn replanner_step(c: &mut Criterion) {
     g.bench_function("open", |b| {
         b.iter(|| {
             k = (k + 1) % periods.len();
-            panoc(black_box(&periods[k]), &gradient_of, &mut cache)[0]
+            panoc(black_box(&periods[k]), &gradient_of, &mut cache, &calls)[0]
         })
     });
     g.bench_function("generic_clarabel", |b| {
