@@ -252,17 +252,7 @@ impl TwoLayer {
     /// Back to a fresh loop's state: both controllers reset, the start point at the path's
     /// beginning, no previous input.
     pub fn reset(&mut self) {
-        self.replanner.reset();
-        self.tracker.reset();
-        self.s_start = 0.0;
-        self.previous_r = 0.0;
-        self.previous_thrust = [0.0; 4];
-        self.current = [0.0; 2];
-        self.last_applied = None;
-        self.last_replan = None;
-        self.last_track = None;
-        self.plan = None;
-        self.thrusts = None;
+        *self = Self::new();
     }
 
     /// The tracker (its last QP: [`AsrTrackerRti::qp`]).
@@ -301,13 +291,13 @@ impl TwoLayer {
     ) -> Result<(Vec<[f64; 3]>, AsrReplannerStep), SolveError> {
         // The re-planner's reference: the path from the start point at the speed over
         // ground, headed into the estimated current by the crab angle that holds the path.
-        let mut s = s0;
+        let aim = |s: f64| crab(scenario.path.heading(s), scenario.speed, self.current);
+        let (mut s, mut here) = (s0, aim(s0));
         let track = std::array::from_fn(|_| {
-            let (_, along) = crab(scenario.path.heading(s), scenario.speed, self.current);
-            s += along * T;
+            s += here.1 * T;
+            here = aim(s);
             let q = scenario.path.point(s);
-            let (heading, _) = crab(scenario.path.heading(s), scenario.speed, self.current);
-            [q[0], q[1], unwrap_near(heading, state[2])]
+            [q[0], q[1], unwrap_near(here.0, state[2])]
         });
         let reference = AsrReplannerReference {
             track,
@@ -351,16 +341,7 @@ impl TwoLayer {
         let mut rollout = vec![[state[0], state[1], state[2]]];
         for k in 0..AsrTrackerRti::HORIZON {
             let m = plan.moves[k.min(AsrReplanner::MOVES - 1)].r;
-            rollout.push(AsrReplanner::step(
-                &rollout[k],
-                &[m],
-                &[
-                    scenario.speed,
-                    scenario.s_obs,
-                    self.current[0],
-                    self.current[1],
-                ],
-            ));
+            rollout.push(AsrReplanner::step(&rollout[k], &[m], &params.scalars()));
         }
         Ok((rollout, plan))
     }
@@ -413,12 +394,7 @@ impl TwoLayer {
             previous_input: AsrTrackerRtiInput::from_array(self.previous_thrust),
         };
         let tracker_state = AsrTrackerRtiState::from_array(*state);
-        let tracker_params = AsrTrackerRtiParams {
-            u_max: scenario.u_max,
-            r_max: scenario.r_max,
-            cx: self.current[0],
-            cy: self.current[1],
-        };
+        let tracker_params = self.tracker_params(scenario);
         let previous_moves = self.tracker.moves();
         let clock = Instant::now();
         let solved = self
@@ -485,17 +461,22 @@ impl TwoLayer {
         if !state.iter().all(|v| v.is_finite()) {
             return;
         }
-        let p = [
-            scenario.u_max,
-            scenario.r_max,
-            self.current[0],
-            self.current[1],
-        ];
-        let predicted = AsrTrackerRti::step(&last, &thrust, &p);
+        let predicted =
+            AsrTrackerRti::step(&last, &thrust, &self.tracker_params(scenario).scalars());
         for i in 0..2 {
             let error = (state[i] - predicted[i]) / T;
             self.current[i] =
                 (self.current[i] + CURRENT_GAIN * error).clamp(-CURRENT_BOUND, CURRENT_BOUND);
+        }
+    }
+
+    /// The tracker's run-time parameters: the scenario's soft limits, the estimated current.
+    fn tracker_params(&self, scenario: &Scenario) -> AsrTrackerRtiParams {
+        AsrTrackerRtiParams {
+            u_max: scenario.u_max,
+            r_max: scenario.r_max,
+            cx: self.current[0],
+            cy: self.current[1],
         }
     }
 

@@ -55,7 +55,7 @@ struct Shape {
 }
 
 impl Shape {
-    fn of(d: &Description, decision: usize) -> Self {
+    fn of(d: &Description) -> Self {
         Shape {
             states: d.states.len(),
             track: d.prediction * d.reference.len(),
@@ -63,7 +63,7 @@ impl Shape {
             params: d.params.len(),
             arrays: d.arrays.iter().map(|a| (a.1, a.2.len())).collect(),
             moves: d.control,
-            decision,
+            decision: d.control * d.inputs.len() + d.slacks(),
         }
     }
 
@@ -73,11 +73,7 @@ impl Shape {
     }
 }
 
-/// The hard input box `[lower, upper]` of input `i` for `params`, if declared.
-fn input_box(d: &Description, i: usize, params: &[f64]) -> (Option<f64>, Option<f64>) {
-    hard_limits(d, Quantity::Input(i), params)
-}
-
+/// The hard limits `(lower, upper)` on `q` for `params`, where declared.
 fn hard_limits(d: &Description, q: Quantity, params: &[f64]) -> (Option<f64>, Option<f64>) {
     let mut out = (None, None);
     for b in d
@@ -97,7 +93,7 @@ fn hard_limits(d: &Description, q: Quantity, params: &[f64]) -> (Option<f64>, Op
 fn good_call(d: &Description, shape: &Shape) -> Call {
     let params = vec![0.5; shape.params];
     let previous_input = (0..shape.inputs)
-        .map(|i| match input_box(d, i, &params) {
+        .map(|i| match hard_limits(d, Quantity::Input(i), &params) {
             (Some(l), Some(u)) => 0.5 * (l + u),
             (Some(l), None) => l,
             (None, Some(u)) => u,
@@ -255,7 +251,7 @@ fn check_answer<T: Real>(
     for j in 0..shape.moves {
         for i in 0..nu {
             let u = z[j * nu + i];
-            let (lo, hi) = input_box(d, i, &params);
+            let (lo, hi) = hard_limits(d, Quantity::Input(i), &params);
             let (lo, hi) = (own(lo), own(hi));
             if lo.is_some_and(|l| u < l) || hi.is_some_and(|h| u > h) {
                 return Err(format!("move {j} input {i} = {u} outside {lo:?}..{hi:?}"));
@@ -297,8 +293,7 @@ struct Of<T, C>(&'static str, PhantomData<(T, C)>);
 
 impl<T: Real, C: Controller<T> + Model + Default + Clone> Of<T, C> {
     fn shape() -> Shape {
-        let d = &C::DESCRIPTION;
-        Shape::of(d, d.control * d.inputs.len() + d.slacks())
+        Shape::of(&C::DESCRIPTION)
     }
 
     fn tol() -> f64 {
@@ -414,7 +409,7 @@ impl<T: Real, C: Controller<T> + Model + Default + Clone> Instance for Of<T, C> 
             // far outside the box.
             if let (Quantity::InputRate(i), None) = (b.quantity, b.soft) {
                 let params = good.params.clone();
-                if let (_, Some(hi)) = input_box(d, i, &params) {
+                if let (_, Some(hi)) = hard_limits(d, Quantity::Input(i), &params) {
                     let mut call = good.clone();
                     let reach = b.upper.value(&params).unwrap_or(0.0).abs();
                     call.previous_input[i] = hi + 10.0 * (1.0 + reach);
