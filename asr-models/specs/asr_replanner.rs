@@ -30,6 +30,6 @@ mpc_macros::mpc! {
         constraints {
             -0.5 <= r <= 0.5;
         }
-        solver sqp(max_iter = 50, tol = 1e-8);
+        solver sqp(max_iter = 50, tol = 1e-8, hessian = exact);
     }
 }

@@ -12,9 +12,20 @@ use crate::real::Real;
 /// `j <= i`, row by row: `L = N (N + 1) / 2` entries). Non-finite input gives non-finite
 /// output (the caller checks).
 pub fn clip_psd<T: Real, const N: usize, const L: usize>(packed: &[T; L]) -> [T; L] {
+    floor_eigenvalues::<T, N, L>(packed, T::ZERO)
+}
+
+/// `A` with every eigenvalue below `floor` (`>= 0`) raised to it, given and returned as its
+/// packed lower triangle: the exact-Hessian SQP's convexification of its condensed Hessian
+/// (acados' `PROJECT`), positive definite for a positive `floor` so the QP's minimiser is
+/// unique. As given when already above the floor; non-finite input gives non-finite output.
+pub fn floor_eigenvalues<T: Real, const N: usize, const L: usize>(
+    packed: &[T; L],
+    floor: T,
+) -> [T; L] {
     debug_assert_eq!(L, N * (N + 1) / 2, "a packed lower triangle");
     if N == 2 {
-        return clip_psd_2(packed);
+        return floor_2(packed, floor);
     }
     let mut a = [[T::ZERO; N]; N];
     let mut k = 0;
@@ -83,7 +94,7 @@ pub fn clip_psd<T: Real, const N: usize, const L: usize>(packed: &[T; L]) -> [T;
         for j in 0..=i {
             let mut x = T::ZERO;
             for e in 0..N {
-                let d = a[e][e].max(T::ZERO);
+                let d = a[e][e].max(floor);
                 x += v[i][e] * d * v[j][e];
             }
             out[k] = x;
@@ -93,17 +104,18 @@ pub fn clip_psd<T: Real, const N: usize, const L: usize>(packed: &[T; L]) -> [T;
     out
 }
 
-/// [`clip_psd`] for `N = 2` (an obstacle's position), in closed form: as given when already
-/// semidefinite (non-negative diagonal and determinant), else the one Jacobi rotation that
-/// diagonalises it and the non-negative eigenvalue's part.
-fn clip_psd_2<T: Real, const L: usize>(packed: &[T; L]) -> [T; L] {
+/// [`floor_eigenvalues`] for `N = 2` (an obstacle's position), in closed form: as given when
+/// already above the floor (`A - floor I` with non-negative diagonal and determinant), else
+/// the one Jacobi rotation that diagonalises it and its eigenvalues raised to the floor.
+fn floor_2<T: Real, const L: usize>(packed: &[T; L], floor: T) -> [T; L] {
     let (a, b, c) = (packed[0], packed[1], packed[2]);
-    if a >= T::ZERO && c >= T::ZERO && a * c >= b * b {
+    let (af, cf) = (a - floor, c - floor);
+    if af >= T::ZERO && cf >= T::ZERO && af * cf >= b * b {
         return *packed;
     }
     let mut out = [T::ZERO; L];
     if b == T::ZERO {
-        (out[0], out[2]) = (a.max(T::ZERO), c.max(T::ZERO));
+        (out[0], out[2]) = (a.max(floor), c.max(floor));
         // NaN stays NaN (the caller checks).
         if a.is_nan() || c.is_nan() {
             (out[0], out[2]) = (a, c);
@@ -118,9 +130,51 @@ fn clip_psd_2<T: Real, const L: usize>(packed: &[T; L]) -> [T; L] {
     let t = sign / (theta.abs() + (theta * theta + T::ONE).sqrt());
     let cs = T::ONE / (t * t + T::ONE).sqrt();
     let sn = t * cs;
-    let (d0, d1) = ((a - t * b).max(T::ZERO), (c + t * b).max(T::ZERO));
+    let (d0, d1) = ((a - t * b).max(floor), (c + t * b).max(floor));
     out[0] = cs * cs * d0 + sn * sn * d1;
     out[1] = cs * sn * (d1 - d0);
     out[2] = sn * sn * d0 + cs * cs * d1;
     out
+}
+
+/// The eigenvalue floor of [`convexify_block`], relative to the block's largest entry.
+pub const RELATIVE_FLOOR: f64 = 1e-6;
+
+/// Makes the leading `K x K` block of a QP's Hessian `h` positive definite, keeping the
+/// model's gradient at `at`: the block's eigenvalues below [`RELATIVE_FLOOR`] times its
+/// largest entry are raised to that floor ([`floor_eigenvalues`]), and `g` takes `(H_before -
+/// H_after) at`, so `h at + g` is unchanged. The exact-Hessian SQP's step: where the exact
+/// Hessian is positive definite, the QP is its Newton model; elsewhere, a convex one with the
+/// same gradient. `L = K (K + 1) / 2`.
+pub fn convexify_block<T: Real, const N: usize, const K: usize, const L: usize>(
+    h: &mut [[T; N]; N],
+    g: &mut [T; N],
+    at: &[T; K],
+) {
+    let mut packed = [T::ZERO; L];
+    let mut scale = T::ZERO;
+    let mut k = 0;
+    for a in 0..K {
+        for b in 0..=a {
+            packed[k] = h[a][b];
+            scale = scale.max(h[a][b].abs());
+            k += 1;
+        }
+    }
+    let floored = floor_eigenvalues::<T, K, L>(&packed, T::from_f64(RELATIVE_FLOOR) * scale);
+    let mut k = 0;
+    for a in 0..K {
+        for b in 0..=a {
+            let d = packed[k] - floored[k];
+            if d != T::ZERO {
+                g[a] += d * at[b];
+                if a != b {
+                    g[b] += d * at[a];
+                }
+            }
+            h[a][b] = floored[k];
+            h[b][a] = floored[k];
+            k += 1;
+        }
+    }
 }

@@ -78,6 +78,9 @@ pub struct Layout {
     pub rate: Vec<(usize, Limit, Limit)>,
     /// Input bounds: input, lower, upper.
     pub input_bounds: Vec<(usize, Limit, Limit)>,
+    /// The exact Hessian (`sqp(hessian = exact)`): the stages carry second-order
+    /// sensitivities and the model's curvature.
+    pub exact_hessian: bool,
 }
 
 impl Layout {
@@ -158,7 +161,13 @@ impl Layout {
             soft,
             rate,
             input_bounds,
+            exact_hessian: model.exact_hessian,
         }
+    }
+
+    /// Entries of a packed lower triangle over the moves.
+    pub fn move_pairs(&self) -> usize {
+        self.nuc * (self.nuc + 1) / 2
     }
 
     /// Slack variables (and soft rows): one per soft side and stage.
@@ -198,6 +207,24 @@ pub struct Jacobians {
     pub observed_dx: Vec<Id>,
     /// The penalties' derivatives in their arguments.
     pub penalties: Vec<PenaltyDerivatives>,
+    /// With the exact Hessian: per next state, its Hessian in `(x, u)` (packed lower
+    /// triangle over the `ns + nu` variables), the states' Hessians one after another.
+    pub dynamics_hess: Vec<Id>,
+    /// With the exact Hessian: per observed quantity, its Hessian in the states (packed).
+    pub observed_hess: Vec<Id>,
+}
+
+/// The packed lower triangle of the Hessians of `outputs` in `vars`, one after another,
+/// from their gradient rows (`rows[i]` = `d outputs[i] / d vars`).
+fn packed_hessians(g: &mut Graph, rows: &[Vec<Id>], vars: &[Id]) -> Vec<Id> {
+    let mut out = Vec::new();
+    for row in rows {
+        for (a, ga) in row.iter().enumerate() {
+            let second = g.jacobian(&[*ga], vars).remove(0);
+            out.extend_from_slice(&second[..=a]);
+        }
+    }
+    out
 }
 
 /// A penalty's value, gradient and Hessian in its arguments: the states it depends on.
@@ -238,11 +265,16 @@ impl Jacobians {
                 _ => unreachable!("only states and outputs are observed"),
             })
             .collect();
-        let observed_dx = g
-            .jacobian(&observed, &lowered.states)
-            .into_iter()
-            .flatten()
-            .collect();
+        let observed_rows = g.jacobian(&observed, &lowered.states);
+        let (dynamics_hess, observed_hess) = if layout.exact_hessian {
+            (
+                packed_hessians(g, &jac, &vars),
+                packed_hessians(g, &observed_rows, &lowered.states),
+            )
+        } else {
+            (Vec::new(), Vec::new())
+        };
+        let observed_dx = observed_rows.into_iter().flatten().collect();
         let penalties = lowered
             .penalties
             .iter()
@@ -276,6 +308,8 @@ impl Jacobians {
             observed,
             observed_dx,
             penalties,
+            dynamics_hess,
+            observed_hess,
         }
     }
 }
@@ -320,9 +354,14 @@ pub struct StageInputs {
     pub applies: Vec<Id>,
     /// Whether this is the last stage (the terminal terms apply).
     pub terminal: bool,
-    /// Per penalty: its arguments (state indices), its clipped Hessian (packed) and its
-    /// gradient at `xbar_{k+1}`, summed over the array's entries.
+    /// Per penalty: its arguments (state indices), its Hessian (packed; clipped to its
+    /// semidefinite part unless the Hessian is exact) and its gradient at `xbar_{k+1}`,
+    /// summed over the array's entries.
     pub penalties: Vec<(Vec<usize>, Vec<Id>, Vec<Id>)>,
+    /// With the exact Hessian: [`Jacobians::dynamics_hess`] at `(xbar_k, ubar_k)`.
+    pub dynamics_hess: Vec<Id>,
+    /// With the exact Hessian: [`Jacobians::observed_hess`] at `xbar_{k+1}`.
+    pub observed_hess: Vec<Id>,
 }
 
 /// The running state of the condensing: sensitivities and sums.
@@ -334,6 +373,9 @@ pub struct Running {
     pub h: Vec<Id>,
     /// The gradient's move part.
     pub g: Vec<Id>,
+    /// With the exact Hessian, the second-order sensitivities `T_k`: per state, its Hessian
+    /// in the moves (packed lower triangle, `ns x move_pairs`, state by state).
+    pub curv: Vec<Id>,
 }
 
 /// A soft row at one stage: `coeffs . U` against `limit - offset`.
@@ -403,6 +445,14 @@ impl<'a> Condenser<'a> {
             sens: vec![zero; l.ns * l.nuc],
             h,
             g: grad,
+            curv: vec![
+                zero;
+                if l.exact_hessian {
+                    l.ns * l.move_pairs()
+                } else {
+                    0
+                }
+            ],
         }
     }
 
@@ -529,6 +579,11 @@ impl<'a> Condenser<'a> {
                 }
             }
         }
+        let curv = if l.exact_hessian {
+            self.curvature(input, run, &sens, &mut h, &mut grad)
+        } else {
+            Vec::new()
+        };
         let rows = l
             .soft
             .iter()
@@ -537,6 +592,138 @@ impl<'a> Condenser<'a> {
                 offset: offsets[s.observed],
             })
             .collect();
-        (Running { sens, h, g: grad }, rows)
+        (
+            Running {
+                sens,
+                h,
+                g: grad,
+                curv,
+            },
+            rows,
+        )
+    }
+
+    /// The exact Hessian's curvature terms at stage `k` (on top of the Gauss-Newton terms
+    /// [`Condenser::stage`] adds, with the penalties' Hessians unclipped): `T_{k+1} = A T_k +
+    /// Z' F_i Z` per state `i` (`Z = [S_k; E_m]` the sensitivities of `(x_k, u_k)`, `F_i` the
+    /// Hessian of `x+_i` in `(x, u)`), then, with `gamma` the gradient of stage `k+1`'s cost
+    /// in `x_{k+1}` at the nominal point (tracking residuals and penalty gradients), `C =
+    /// sum_i gamma_i T_{k+1,i} + sum_t 2 w_t (ybar - r) S' [Hess y_t] S` added to `H` and
+    /// `-C ubar` to `g` (the QP stays in the moves themselves). Returns `T_{k+1}`.
+    fn curvature(
+        &mut self,
+        input: &StageInputs,
+        run: &Running,
+        sens: &[Id],
+        h: &mut [Id],
+        grad: &mut [Id],
+    ) -> Vec<Id> {
+        let l = self.layout;
+        let (ns, nu, nuc) = (l.ns, l.nu, l.nuc);
+        let (nz, pairs) = (ns + nu, l.move_pairs());
+        let fz = nz * (nz + 1) / 2;
+        let g = &mut self.graph;
+        let zero = g.constant(0.0);
+        // Z = [S_k; E_m], (ns + nu) x nuc.
+        let z = |g: &mut Graph, p: usize, c: usize| -> Id {
+            if p < ns {
+                run.sens[p * nuc + c]
+            } else if c % nu == p - ns {
+                input.applies[c / nu]
+            } else {
+                g.constant(0.0)
+            }
+        };
+        let packed = |m: &[Id], i: usize, j: usize| m[lower_index(i.max(j), i.min(j))];
+        let mut curv = Vec::with_capacity(ns * pairs);
+        for i in 0..ns {
+            let f = &input.dynamics_hess[i * fz..(i + 1) * fz];
+            // W = F_i Z, nz x nuc.
+            let mut w = vec![zero; nz * nuc];
+            for p in 0..nz {
+                for c in 0..nuc {
+                    let mut acc = zero;
+                    for q in 0..nz {
+                        let zq = z(g, q, c);
+                        let t = g.mul(packed(f, p, q), zq);
+                        acc = g.add(acc, t);
+                    }
+                    w[p * nuc + c] = acc;
+                }
+            }
+            for a in 0..nuc {
+                for b in 0..=a {
+                    let mut acc = zero;
+                    for m in 0..ns {
+                        let a_im = input.dynamics[i * ns + m];
+                        let t = g.mul(a_im, run.curv[m * pairs + lower_index(a, b)]);
+                        acc = g.add(acc, t);
+                    }
+                    for p in 0..nz {
+                        let zp = z(g, p, a);
+                        let t = g.mul(zp, w[p * nuc + b]);
+                        acc = g.add(acc, t);
+                    }
+                    curv.push(acc);
+                }
+            }
+        }
+        // gamma = d cost_{k+1} / d x_{k+1} at the nominal point, and the outputs' curvature.
+        let mut gamma = vec![zero; ns];
+        let mut y_curv = vec![zero; ns * (ns + 1) / 2];
+        let terminal = if input.terminal { &l.terminal[..] } else { &[] };
+        for t in l.track.iter().chain(terminal) {
+            if t.weight == 0.0 {
+                continue;
+            }
+            let o = t.observed;
+            let r = g.sub(input.observed[o], input.reference[t.column]);
+            let wr = g.scale(2.0 * t.weight, r);
+            for i in 0..ns {
+                let d = g.mul(wr, input.observed_dx[o * ns + i]);
+                gamma[i] = g.add(gamma[i], d);
+            }
+            let pairs_x = ns * (ns + 1) / 2;
+            for e in 0..pairs_x {
+                let d = g.mul(wr, input.observed_hess[o * pairs_x + e]);
+                y_curv[e] = g.add(y_curv[e], d);
+            }
+        }
+        for (args, _, q) in &input.penalties {
+            for (i, s) in args.iter().enumerate() {
+                gamma[*s] = g.add(gamma[*s], q[i]);
+            }
+        }
+        // C, added to H and -C ubar to g.
+        let mut c_move = vec![zero; pairs];
+        for a in 0..nuc {
+            for b in 0..=a {
+                let mut acc = zero;
+                for i in 0..ns {
+                    let t = g.mul(gamma[i], curv[i * pairs + lower_index(a, b)]);
+                    acc = g.add(acc, t);
+                }
+                for i in 0..ns {
+                    for j in 0..ns {
+                        let yij = packed(&y_curv, i, j);
+                        let t = g.mul(sens[i * nuc + a], yij);
+                        let t = g.mul(t, sens[j * nuc + b]);
+                        acc = g.add(acc, t);
+                    }
+                }
+                c_move[lower_index(a, b)] = acc;
+            }
+        }
+        for a in 0..nuc {
+            for b in 0..=a {
+                let e = lower_index(a, b);
+                h[e] = g.add(h[e], c_move[e]);
+            }
+            for b in 0..nuc {
+                let t = g.mul(packed(&c_move, a, b), self.ubar[b]);
+                grad[a] = g.sub(grad[a], t);
+            }
+        }
+        curv
     }
 }

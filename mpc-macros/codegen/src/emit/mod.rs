@@ -154,6 +154,13 @@ pub struct ModelFunctions {
     pub outputs: StraightLine,
     /// The step and its non-constant Jacobian entries; the entry map of `A` then `B`.
     pub jacobian: (Vec<crate::condense::Entry>, Vec<crate::symbolic::Id>),
+    /// With the exact Hessian: the step's second derivatives
+    /// ([`Jacobians::dynamics_hess`]), their non-constant entries returned by `linearize`
+    /// after the Jacobian's.
+    pub curvature: (Vec<crate::condense::Entry>, Vec<crate::symbolic::Id>),
+    /// With the exact Hessian: the observed quantities' second derivatives
+    /// ([`Jacobians::observed_hess`]), returned by `observe` after their Jacobian.
+    pub observe_curvature: (Vec<crate::condense::Entry>, Vec<crate::symbolic::Id>),
     /// The step and the non-constant Jacobian entries, as code.
     pub linearize: StraightLine,
     /// The observed quantities' entry map of `d y / d x`.
@@ -214,11 +221,20 @@ impl ModelFunctions {
         let arg = arg_from(0);
         let jacobian = classify(g, &jac.dynamics);
         let observe_jacobian = classify(g, &jac.observed_dx);
-        let lin_outputs: Vec<_> = lowered.next.iter().chain(&jacobian.1).copied().collect();
+        let curvature = classify(g, &jac.dynamics_hess);
+        let observe_curvature = classify(g, &jac.observed_hess);
+        let lin_outputs: Vec<_> = lowered
+            .next
+            .iter()
+            .chain(&jacobian.1)
+            .chain(&curvature.1)
+            .copied()
+            .collect();
         let obs_outputs: Vec<_> = jac
             .observed
             .iter()
             .chain(&observe_jacobian.1)
+            .chain(&observe_curvature.1)
             .copied()
             .collect();
         ModelFunctions {
@@ -253,8 +269,22 @@ impl ModelFunctions {
                 .collect(),
             jacobian,
             observe_jacobian,
+            curvature,
+            observe_curvature,
             params: lowered.runtime.len(),
         }
+    }
+
+    /// The entries `linearize` returns beside the step: the Jacobian's, then the
+    /// curvature's.
+    pub fn linearize_entries(&self) -> usize {
+        self.jacobian.1.len() + self.curvature.1.len()
+    }
+
+    /// The entries `observe` returns beside the values: the Jacobian's, then the
+    /// curvature's.
+    pub fn observe_entries(&self) -> usize {
+        self.observe_jacobian.1.len() + self.observe_curvature.1.len()
     }
 
     fn emit(&self, model: &Model) -> TokenStream {
@@ -272,7 +302,7 @@ impl ModelFunctions {
         let rhs = body(&self.rhs, ns);
         let step = body(&self.step, ns);
         let outputs = body(&self.outputs, nout);
-        let nj = self.jacobian.1.len();
+        let nj = self.linearize_entries();
         let lin = {
             let b = &self.linearize.body;
             let (a, j) = (
@@ -281,8 +311,8 @@ impl ModelFunctions {
             );
             quote!({ #b (#a, #j) })
         };
-        let no = self.observe.values.len() - self.observe_jacobian.1.len();
-        let noj = self.observe_jacobian.1.len();
+        let noj = self.observe_entries();
+        let no = self.observe.values.len() - noj;
         let obs = {
             let b = &self.observe.body;
             let (a, j) = (
@@ -301,12 +331,31 @@ impl ModelFunctions {
             _ => "The declared continuous dynamics: `x' = f(x, u, p)`.",
         };
         let lin_doc = format!(
-            "The step and its Jacobian's {nj} non-constant entries (of `d x+ / d x`, \
-             row-major, then `d x+ / d u`; the constant ones are folded into the condensing)."
+            "The step and its Jacobian's {} non-constant entries (of `d x+ / d x`, \
+             row-major, then `d x+ / d u`; the constant ones are folded into the condensing){}.",
+            self.jacobian.1.len(),
+            if self.curvature.1.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    ", then the {} non-constant entries of its Hessians in `(x, u)` (for the exact \
+                     Hessian: state by state, packed lower triangles)",
+                    self.curvature.1.len()
+                )
+            }
         );
         let obs_doc = format!(
             "The {no} observed quantities (tracked or bounded states and outputs) and the \
-             {noj} non-constant entries of their Jacobian in the states."
+             {} non-constant entries of their Jacobian in the states{}.",
+            self.observe_jacobian.1.len(),
+            if self.observe_curvature.1.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    ", then the {} of their Hessians (for the exact Hessian)",
+                    self.observe_curvature.1.len()
+                )
+            }
         );
         let allow = quote!(#[allow(unused_variables, clippy::all)]);
         let penalties = self.penalties.iter().enumerate().map(|(j, pf)| {

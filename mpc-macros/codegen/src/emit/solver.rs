@@ -61,6 +61,8 @@ enum Source {
     ObsJac(Stage, usize),
     Ref(Stage, usize),
     Sens(usize, usize),
+    /// The second-order sensitivities (state, packed pair), exact Hessian only.
+    Curv(usize, usize),
     H(usize, usize),
     G(usize),
     Applies(usize),
@@ -127,6 +129,20 @@ impl<'a> Graph<'a> {
         let reference = (0..l.reference.len())
             .map(|c| self.input(Source::Ref(stage, c)))
             .collect();
+        let nj = f.jacobian.1.len();
+        let dynamics_hess = f
+            .curvature
+            .0
+            .iter()
+            .map(|e| self.entry(e, |i| Source::Jac(stage, nj + i)))
+            .collect();
+        let noj = f.observe_jacobian.1.len();
+        let observed_hess = f
+            .observe_curvature
+            .0
+            .iter()
+            .map(|e| self.entry(e, |i| Source::ObsJac(stage, noj + i)))
+            .collect();
         let penalties = f
             .penalties
             .iter()
@@ -150,6 +166,8 @@ impl<'a> Graph<'a> {
             applies,
             terminal,
             penalties,
+            dynamics_hess,
+            observed_hess,
         }
     }
 
@@ -167,6 +185,7 @@ impl<'a> Graph<'a> {
             Source::ObsJac(s, i) => quote!(self.obs_jac[#s][#i]),
             Source::Ref(s, c) => quote!(reference.track[#s][#c]),
             Source::Sens(i, c) => quote!(self.sens[#i][#c]),
+            Source::Curv(i, e) => quote!(self.curv[#i][#e]),
             Source::H(a, b) => quote!(self.hsum[#a][#b]),
             Source::G(a) => quote!(self.gsum[#a]),
             Source::Applies(j) => quote!(if k.min(#last) == #j { #one } else { #zero }),
@@ -348,6 +367,7 @@ fn condensing(layout: &Layout, f: &ModelFunctions, qp_mode: bool, unroll: bool) 
     // A loop over the stages, the body one stage unrolled; the last stage adds the terminal
     // terms, so it has its own body.
     let (nuc, ns, np) = (layout.nuc, layout.ns, layout.np);
+    let pairs = layout.move_pairs();
     let mut start = Graph::new(layout);
     let run0 = start.start();
     let mut stores = Vec::new();
@@ -387,11 +407,20 @@ fn condensing(layout: &Layout, f: &ModelFunctions, qp_mode: bool, unroll: bool) 
             }
         }
         let grad = (0..nuc).map(|a| g.input(Source::G(a))).collect();
+        let curv = (0..ns * pairs)
+            .filter(|_| layout.exact_hessian)
+            .map(|x| g.input(Source::Curv(x / pairs, x % pairs)))
+            .collect();
         let applies = (0..layout.nc)
             .map(|j| g.input(Source::Applies(j)))
             .collect();
         let input = g.stage_inputs(f, Stage::Loop, applies, terminal);
-        let run = Running { sens, h, g: grad };
+        let run = Running {
+            sens,
+            h,
+            g: grad,
+            curv,
+        };
         let (next, rows) = g.c.stage(&input, &run);
         let mut stores = Vec::new();
         for (x, id) in next.sens.iter().enumerate() {
@@ -399,6 +428,14 @@ fn condensing(layout: &Layout, f: &ModelFunctions, qp_mode: bool, unroll: bool) 
             stores.push(Store {
                 id: *id,
                 place: quote!(self.sens[#i][#c]),
+                mirror: None,
+            });
+        }
+        for (x, id) in next.curv.iter().enumerate() {
+            let (i, e) = (x / pairs, x % pairs);
+            stores.push(Store {
+                id: *id,
+                place: quote!(self.curv[#i][#e]),
                 mirror: None,
             });
         }
@@ -440,10 +477,14 @@ fn condensing(layout: &Layout, f: &ModelFunctions, qp_mode: bool, unroll: bool) 
             }
         }
     });
+    let reset_curv = layout
+        .exact_hessian
+        .then(|| quote!(self.curv = [[#zero; #pairs]; #ns];));
     let per_solve = quote! {
         #start_code
         #start_init
         self.sens = [[#zero; #nuc]; #ns];
+        #reset_curv
         for k in 0..#last_k #stage
         {
             let k: usize = #last_k;
@@ -502,9 +543,9 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
     let qp_mode = model.mode == Mode::Qp;
     let (ns, nu, nc, np) = (layout.ns, layout.nu, layout.nc, layout.np);
     let (nuc, n, m) = (layout.nuc, layout.n(), layout.m());
-    let nj = f.jacobian.1.len();
+    let nj = f.linearize_entries();
     let no = layout.observed.len();
-    let noj = f.observe_jacobian.1.len();
+    let noj = f.observe_entries();
     let nsoft = layout.slacks();
     let np1 = np + 1;
     let size = np * (ns * ns * nuc + nuc * nuc * no.max(1));
@@ -630,12 +671,15 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
             }
             None => quote!(::core::iter::once([#zero; 0])),
         };
+        // The exact Hessian takes the penalty's own; Gauss-Newton its semidefinite part.
+        let clip = (!layout.exact_hessian)
+            .then(|| quote!(let hess = #rt::psd::clip_psd::<T, #na, #nh>(&hess);));
         penalty_stage.extend(quote! {
             let mut h = [#zero; #nh];
             let mut g = [#zero; #na];
             for e in #entries {
                 let (_, grad, hess) = #name::#fname(&next, &p, &e);
-                let hess = #rt::psd::clip_psd::<T, #na, #nh>(&hess);
+                #clip
                 for i in 0..#nh { h[i] += hess[i]; }
                 for i in 0..#na { g[i] += grad[i]; }
             }
@@ -784,7 +828,11 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
     let how = match model.mode {
         Mode::Qp => "solves the QP of the linear model exactly".to_string(),
         Mode::Ltv | Mode::Rti => "linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration)".to_string(),
-        Mode::Sqp { max_iter, .. } => format!("runs up to {max_iter} SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance"),
+        Mode::Sqp { max_iter, .. } => format!("runs up to {max_iter} SQP iterations from the previous moves shifted by one stage: each linearises along the current moves ({}), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance", if layout.exact_hessian {
+            "the exact Hessian of the objective in the moves, the model's curvature carried by second-order sensitivities, its eigenvalues floored so the QP stays convex"
+        } else {
+            "Gauss-Newton Hessian for the squares, clipped Hessians for the penalties"
+        }),
     };
     let solve_doc = format!(
         "Solves one step: {how}. The condensing is {loop_note}; each QP starts warm from the \
@@ -799,14 +847,24 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
     } else {
         (TokenStream::new(), TokenStream::new())
     };
+    let pairs = layout.move_pairs();
     let (looped_fields, looped_init) = if unroll {
         (TokenStream::new(), TokenStream::new())
+    } else if layout.exact_hessian {
+        (
+            quote!(sens: [[T; #nuc]; #ns], hsum: [[T; #nuc]; #nuc], gsum: [T; #nuc], curv: [[T; #pairs]; #ns],),
+            quote!(sens: [[#zero; #nuc]; #ns], hsum: [[#zero; #nuc]; #nuc], gsum: [#zero; #nuc], curv: [[#zero; #pairs]; #ns],),
+        )
     } else {
         (
             quote!(sens: [[T; #nuc]; #ns], hsum: [[T; #nuc]; #nuc], gsum: [T; #nuc],),
             quote!(sens: [[#zero; #nuc]; #ns], hsum: [[#zero; #nuc]; #nuc], gsum: [#zero; #nuc],),
         )
     };
+    // The exact Hessian's condensed move block, made positive definite.
+    let convexify = layout.exact_hessian.then(|| {
+        quote!(#rt::psd::convexify_block::<T, #n, #nuc, #pairs>(&mut self.qp.h, &mut self.qp.g, &self.ubar);)
+    });
     let fields = quote! {
         qp: #rt::qp::QpProblem<T, #n, #m>,
         solver: #solver_type,
@@ -971,6 +1029,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                     return Err(#rt::mpc::SolveError::ModelNonFinite);
                 }
                 #condense
+                #convexify
                 let mut lo = [-#inf; #nu];
                 let mut hi = [#inf; #nu];
                 #bounds

@@ -175,6 +175,10 @@ pub struct Model {
     pub mode_span: Span,
     /// `unroll always` (`Some(true)`), `unroll never` (`Some(false)`), or by size (`None`).
     pub unroll: Option<bool>,
+    /// `sqp(hessian = exact)`: the SQP's QP takes the exact Hessian of the objective in the
+    /// moves (the dynamics' and outputs' curvature too), its eigenvalues floored, instead of
+    /// the Gauss-Newton one.
+    pub exact_hessian: bool,
     /// Compile-time parameters, for name resolution.
     params: Vec<(Ident, f64)>,
 }
@@ -322,6 +326,7 @@ impl Model {
             mode: Mode::Qp,
             mode_span: name_span,
             unroll: None,
+            exact_hessian: false,
             params: params
                 .iter()
                 .map(|p| (p.name.clone(), p.value.value))
@@ -917,7 +922,19 @@ impl Model {
                 let (mut max_iter, mut tol) = (20, 1e-6);
                 for o in &options {
                     let v = o.value.value;
+                    let word = o.word.as_ref().map(|w| w.to_string());
                     match o.name.to_string().as_str() {
+                        "hessian" => match word.as_deref() {
+                            Some("exact") => self.exact_hessian = true,
+                            Some("gauss_newton") => self.exact_hessian = false,
+                            _ => errors.push(
+                                o.value.span,
+                                "`hessian` is `exact` or `gauss_newton`",
+                            ),
+                        },
+                        _ if word.is_some() => {
+                            errors.push(o.value.span, format!("expected a number for `{}`", o.name))
+                        }
                         "max_iter" if v >= 1.0 && v.fract() == 0.0 => max_iter = v as usize,
                         "tol" if v > 0.0 && v.is_finite() => tol = v,
                         "max_iter" => {
@@ -926,14 +943,16 @@ impl Model {
                         "tol" => errors.push(o.value.span, "`tol` must be positive"),
                         other => errors.push(
                             o.name.span(),
-                            format!("unknown option `{other}`: `sqp` takes `max_iter` and `tol`"),
+                            format!(
+                                "unknown option `{other}`: `sqp` takes `max_iter`, `tol` and `hessian`"
+                            ),
                         ),
                     }
                 }
                 Mode::Sqp { max_iter, tol }
             }
             other => {
-                errors.push(mode.span(), format!("unknown solver `{other}`: use `qp`, `ltv`, `rti` or `sqp(max_iter = .., tol = ..)`"));
+                errors.push(mode.span(), format!("unknown solver `{other}`: use `qp`, `ltv`, `rti` or `sqp(max_iter = .., tol = .., hessian = ..)`"));
                 Mode::Qp
             }
         };

@@ -74,8 +74,10 @@ pub struct Number {
 pub struct Setting {
     /// The name.
     pub name: Ident,
-    /// The number.
+    /// The number (NaN, where it was written, for a word).
     pub value: Number,
+    /// A word instead of a number (`hessian = exact`); only `hessian` takes one.
+    pub word: Option<Ident>,
 }
 
 /// A run-time parameter: a value, or a fixed-capacity array of records.
@@ -378,6 +380,17 @@ fn braced_names(input: ParseStream) -> syn::Result<Vec<Ident>> {
 fn parse_setting(input: ParseStream) -> syn::Result<Setting> {
     let name: Ident = input.parse()?;
     input.parse::<Token![=]>()?;
+    if name == "hessian" && input.peek(Ident) {
+        let word: Ident = input.parse()?;
+        return Ok(Setting {
+            name,
+            value: Number {
+                value: f64::NAN,
+                span: word.span(),
+            },
+            word: Some(word),
+        });
+    }
     let negative = input.peek(Token![-]);
     if negative {
         input.parse::<Token![-]>()?;
@@ -390,6 +403,7 @@ fn parse_setting(input: ParseStream) -> syn::Result<Setting> {
             value: if negative { -value } else { value },
             span,
         },
+        word: None,
     })
 }
 
