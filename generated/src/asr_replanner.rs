@@ -382,6 +382,64 @@ impl AsrReplanner {
         let t44: S = t25 / t43;
         t44
     }
+    ///Penalty 0's gradient alone (what the objective's gradient sums).
+    #[allow(unused_variables, clippy::all)]
+    pub fn penalty0_gradient<S: ::mpc_runtime::Scalar>(
+        x: &[S; 3usize],
+        p: &[S; 4usize],
+        e: &[S; 3usize],
+    ) -> [S; 2usize] {
+        let t0: S = x[0usize];
+        let t1: S = x[1usize];
+        let t4: S = p[0usize];
+        let t5: S = p[1usize];
+        let t21: S = e[0usize];
+        let t22: S = e[1usize];
+        let t23: S = e[2usize];
+        let t24: S = ::mpc_runtime::Scalar::powi(t4, 2i32);
+        let t25: S = t5 * t24;
+        let t26: S = t0 - t21;
+        let t27: S = ::mpc_runtime::Scalar::powi(t26, 2i32);
+        let t28: S = t1 - t22;
+        let t29: S = ::mpc_runtime::Scalar::powi(t28, 2i32);
+        let t30: S = t27 + t29;
+        let t33: S = t30 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
+        let t34: S = ::mpc_runtime::Scalar::sqrt(t33);
+        let t35: S = t34 - t23;
+        let t36: S = ::mpc_runtime::Scalar::powi(t35, 2i32);
+        let t37: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t36;
+        let t38: S = ::mpc_runtime::Scalar::sqrt(t37);
+        let t39: S = t35 + t38;
+        let t40: S = ::mpc_runtime::Scalar::powi(t39, 2i32);
+        let t42: S = t40 / <S as ::mpc_runtime::Scalar>::constant(4.0);
+        let t43: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t42;
+        let t44: S = t25 / t43;
+        let t52: S = t26 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t53: S = t34 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t54: S = t52 / t53;
+        let t55: S = t35 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t56: S = t54 * t55;
+        let t57: S = t38 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t58: S = t56 / t57;
+        let t59: S = t54 + t58;
+        let t60: S = t39 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t61: S = t59 * t60;
+        let t62: S = t61 / <S as ::mpc_runtime::Scalar>::constant(4.0);
+        let t63: S = t44 * t62;
+        let t64: S = -t63;
+        let t65: S = t64 / t43;
+        let t66: S = t28 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t67: S = t66 / t53;
+        let t68: S = t55 * t67;
+        let t69: S = t68 / t57;
+        let t70: S = t67 + t69;
+        let t71: S = t60 * t70;
+        let t72: S = t71 / <S as ::mpc_runtime::Scalar>::constant(4.0);
+        let t73: S = t44 * t72;
+        let t74: S = -t73;
+        let t75: S = t74 / t43;
+        [t65, t75]
+    }
     ///The declared continuous dynamics: `x' = f(x, u, p)`.
     #[allow(unused_variables, clippy::all)]
     pub fn dynamics<S: ::mpc_runtime::Scalar>(
@@ -2988,7 +3046,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
     }
     /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
     /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack): one linearisation along `moves`.
+    /// the side without its slack), by the adjoint: one pass simulating `moves` with
+    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+    /// gradient back. Overwrites the controller's linearisation (not its moves).
+    #[allow(clippy::all, unused_variables, unused_mut)]
     pub fn objective_gradient(
         &mut self,
         state: &AsrReplannerState<T>,
@@ -2997,11 +3058,130 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
         params: &AsrReplannerParams<T>,
     ) -> Result<[T; 2usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
-        self.ubar.copy_from_slice(moves.as_flattened());
-        self.linearize_at(state, reference, params)?;
-        let z = self.nominal_point();
-        let hz = self.qp.hessian_times(&z);
-        let grad: [T; 2usize] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
+        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        self.xbar[0] = state.to_array();
+        for k in 0..15usize {
+            let (next, jac) = AsrReplanner::linearize(
+                &self.xbar[k],
+                &moves[k.min(1usize)],
+                &p,
+            );
+            self.jac[k] = jac;
+            let (obs, obs_jac) = AsrReplanner::observe(&next, &p);
+            self.obs[k] = obs;
+            self.obs_jac[k] = obs_jac;
+            let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+            for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
+                let grad = AsrReplanner::penalty0_gradient(&next, &p, &e);
+                for i in 0..2usize {
+                    g[i] += grad[i];
+                }
+            }
+            self.pen0_g[k] = g;
+            self.xbar[k + 1] = next;
+        }
+        let model_finite = self.xbar.iter().all(|r| finite(r))
+            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
+            && self.obs_jac.iter().all(|r| finite(r))
+            && self.pen0_g.iter().all(|r| finite(r));
+        if !model_finite {
+            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+        }
+        let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+        let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+        for k in (0..15usize).rev() {
+            let obs = &self.obs[k];
+            let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            dy[0usize]
+                += <T as ::mpc_runtime::Scalar>::constant(20.0)
+                    * (obs[0usize] - reference.track[k][0usize]);
+            dy[1usize]
+                += <T as ::mpc_runtime::Scalar>::constant(20.0)
+                    * (obs[1usize] - reference.track[k][1usize]);
+            dy[2usize]
+                += <T as ::mpc_runtime::Scalar>::constant(1.0)
+                    * (obs[2usize] - reference.track[k][2usize]);
+            if k + 1 == 15usize {}
+            let c: [[T; 3usize]; 3usize] = [
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                ],
+            ];
+            for o in 0..3usize {
+                for i in 0..3usize {
+                    lambda[i] += dy[o] * c[o][i];
+                }
+            }
+            for (i, s) in [0usize, 1usize].iter().enumerate() {
+                lambda[*s] += self.pen0_g[k][i];
+            }
+            let b: [[T; 1usize]; 3usize] = [
+                [<T as ::mpc_runtime::Scalar>::constant(0.0)],
+                [<T as ::mpc_runtime::Scalar>::constant(0.0)],
+                [<T as ::mpc_runtime::Scalar>::constant(0.05)],
+            ];
+            let m = k.min(1usize);
+            for i in 0..1usize {
+                for r in 0..3usize {
+                    grad[m * 1usize + i] += b[r][i] * lambda[r];
+                }
+            }
+            let a: [[T; 3usize]; 3usize] = [
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    self.jac[k][0usize],
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    self.jac[k][1usize],
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                ],
+            ];
+            lambda = ::core::array::from_fn(|i| {
+                let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                for r in 0..3usize {
+                    s += a[r][i] * lambda[r];
+                }
+                s
+            });
+        }
+        for j in 0..2usize {
+            let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            grad[j * 1usize + 0usize]
+                += <T as ::mpc_runtime::Scalar>::constant(0.2)
+                    * (moves[j][0usize] - uref[0usize])
+                    + <T as ::mpc_runtime::Scalar>::constant(0.0)
+                        * (moves[j][0usize] - previous);
+            if j > 0 {
+                grad[(j - 1) * 1usize + 0usize]
+                    -= <T as ::mpc_runtime::Scalar>::constant(0.0)
+                        * (moves[j][0usize] - previous);
+            }
+        }
+        if !finite(&grad) {
+            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+        }
         Ok(grad)
     }
     ///Solves one step: runs up to 50 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (the exact Hessian of the objective in the moves, the model's curvature carried by second-order sensitivities, its eigenvalues floored so the QP stays convex), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.

@@ -6439,7 +6439,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
     }
     /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
     /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack): one linearisation along `moves`.
+    /// the side without its slack), by the adjoint: one pass simulating `moves` with
+    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+    /// gradient back. Overwrites the controller's linearisation (not its moves).
+    #[allow(clippy::all, unused_variables, unused_mut)]
     pub fn objective_gradient(
         &mut self,
         state: &AsrTrackerState<T>,
@@ -6448,22 +6451,251 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
         params: &AsrTrackerParams<T>,
     ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
-        self.ubar.copy_from_slice(moves.as_flattened());
-        self.linearize_at(state, reference, params)?;
-        let z = self.nominal_point();
-        let hz = self.qp.hessian_times(&z);
-        let grad: [T; 8usize] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
-        let mut grad = grad;
-        for r in 0..80usize {
-            let s = z[8usize + r];
-            if s > <T as ::mpc_runtime::Real>::ZERO {
-                let v = 8usize + r;
-                let weight = self.qp.g[v] + self.qp.h[v][v] * s;
-                let sign = -self.qp.a[r][v];
-                for c in 0..8usize {
-                    grad[c] += weight * sign * self.qp.a[r][c];
+        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        self.xbar[0] = state.to_array();
+        for k in 0..20usize {
+            let (next, jac) = AsrTracker::linearize(
+                &self.xbar[k],
+                &moves[k.min(1usize)],
+                &p,
+            );
+            self.jac[k] = jac;
+            let (obs, obs_jac) = AsrTracker::observe(&next, &p);
+            self.obs[k] = obs;
+            self.obs_jac[k] = obs_jac;
+            self.xbar[k + 1] = next;
+        }
+        let model_finite = self.xbar.iter().all(|r| finite(r))
+            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
+            && self.obs_jac.iter().all(|r| finite(r));
+        if !model_finite {
+            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+        }
+        let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 8usize];
+        let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 5usize];
+        for k in (0..20usize).rev() {
+            let obs = &self.obs[k];
+            let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 5usize];
+            dy[0usize]
+                += <T as ::mpc_runtime::Scalar>::constant(200.0)
+                    * (obs[0usize] - reference.track[k][0usize]);
+            dy[1usize]
+                += <T as ::mpc_runtime::Scalar>::constant(200.0)
+                    * (obs[1usize] - reference.track[k][1usize]);
+            dy[2usize]
+                += <T as ::mpc_runtime::Scalar>::constant(20.0)
+                    * (obs[2usize] - reference.track[k][2usize]);
+            let v = -p[0usize] - obs[3usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                dy[3usize]
+                    += -<T as ::mpc_runtime::Real>::ONE
+                        * (<T as ::mpc_runtime::Scalar>::constant(1000.0)
+                            + <T as ::mpc_runtime::Scalar>::constant(20.0) * v);
+            }
+            let v = obs[3usize] - p[0usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                dy[3usize]
+                    += <T as ::mpc_runtime::Real>::ONE
+                        * (<T as ::mpc_runtime::Scalar>::constant(1000.0)
+                            + <T as ::mpc_runtime::Scalar>::constant(20.0) * v);
+            }
+            let v = <T as ::mpc_runtime::Scalar>::constant(-2.0) - obs[4usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                dy[4usize]
+                    += -<T as ::mpc_runtime::Real>::ONE
+                        * (<T as ::mpc_runtime::Scalar>::constant(1000.0)
+                            + <T as ::mpc_runtime::Scalar>::constant(20.0) * v);
+            }
+            let v = obs[4usize] - <T as ::mpc_runtime::Scalar>::constant(2.0);
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                dy[4usize]
+                    += <T as ::mpc_runtime::Real>::ONE
+                        * (<T as ::mpc_runtime::Scalar>::constant(1000.0)
+                            + <T as ::mpc_runtime::Scalar>::constant(20.0) * v);
+            }
+            if k + 1 == 20usize {}
+            let c: [[T; 5usize]; 5usize] = [
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                ],
+            ];
+            for o in 0..5usize {
+                for i in 0..5usize {
+                    lambda[i] += dy[o] * c[o][i];
                 }
             }
+            let b: [[T; 4usize]; 5usize] = [
+                [
+                    self.jac[k][9usize],
+                    self.jac[k][10usize],
+                    self.jac[k][11usize],
+                    self.jac[k][12usize],
+                ],
+                [
+                    self.jac[k][13usize],
+                    self.jac[k][14usize],
+                    self.jac[k][15usize],
+                    self.jac[k][16usize],
+                ],
+                [
+                    self.jac[k][17usize],
+                    self.jac[k][18usize],
+                    self.jac[k][19usize],
+                    self.jac[k][20usize],
+                ],
+                [
+                    self.jac[k][21usize],
+                    self.jac[k][22usize],
+                    self.jac[k][23usize],
+                    self.jac[k][24usize],
+                ],
+                [
+                    self.jac[k][25usize],
+                    self.jac[k][26usize],
+                    self.jac[k][27usize],
+                    self.jac[k][28usize],
+                ],
+            ];
+            let m = k.min(1usize);
+            for i in 0..4usize {
+                for r in 0..5usize {
+                    grad[m * 4usize + i] += b[r][i] * lambda[r];
+                }
+            }
+            let a: [[T; 5usize]; 5usize] = [
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    self.jac[k][0usize],
+                    self.jac[k][1usize],
+                    self.jac[k][2usize],
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    self.jac[k][3usize],
+                    self.jac[k][4usize],
+                    self.jac[k][5usize],
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    self.jac[k][6usize],
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    self.jac[k][7usize],
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    self.jac[k][8usize],
+                ],
+            ];
+            lambda = ::core::array::from_fn(|i| {
+                let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                for r in 0..5usize {
+                    s += a[r][i] * lambda[r];
+                }
+                s
+            });
+        }
+        for j in 0..2usize {
+            let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            grad[j * 4usize + 0usize]
+                += <T as ::mpc_runtime::Scalar>::constant(0.02)
+                    * (moves[j][0usize] - uref[0usize])
+                    + <T as ::mpc_runtime::Scalar>::constant(0.2)
+                        * (moves[j][0usize] - previous);
+            if j > 0 {
+                grad[(j - 1) * 4usize + 0usize]
+                    -= <T as ::mpc_runtime::Scalar>::constant(0.2)
+                        * (moves[j][0usize] - previous);
+            }
+        }
+        for j in 0..2usize {
+            let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+            grad[j * 4usize + 1usize]
+                += <T as ::mpc_runtime::Scalar>::constant(0.02)
+                    * (moves[j][1usize] - uref[1usize])
+                    + <T as ::mpc_runtime::Scalar>::constant(0.2)
+                        * (moves[j][1usize] - previous);
+            if j > 0 {
+                grad[(j - 1) * 4usize + 1usize]
+                    -= <T as ::mpc_runtime::Scalar>::constant(0.2)
+                        * (moves[j][1usize] - previous);
+            }
+        }
+        for j in 0..2usize {
+            let previous = if j == 0 { uprev[2usize] } else { moves[j - 1][2usize] };
+            grad[j * 4usize + 2usize]
+                += <T as ::mpc_runtime::Scalar>::constant(0.02)
+                    * (moves[j][2usize] - uref[2usize])
+                    + <T as ::mpc_runtime::Scalar>::constant(0.2)
+                        * (moves[j][2usize] - previous);
+            if j > 0 {
+                grad[(j - 1) * 4usize + 2usize]
+                    -= <T as ::mpc_runtime::Scalar>::constant(0.2)
+                        * (moves[j][2usize] - previous);
+            }
+        }
+        for j in 0..2usize {
+            let previous = if j == 0 { uprev[3usize] } else { moves[j - 1][3usize] };
+            grad[j * 4usize + 3usize]
+                += <T as ::mpc_runtime::Scalar>::constant(0.02)
+                    * (moves[j][3usize] - uref[3usize])
+                    + <T as ::mpc_runtime::Scalar>::constant(0.2)
+                        * (moves[j][3usize] - previous);
+            if j > 0 {
+                grad[(j - 1) * 4usize + 3usize]
+                    -= <T as ::mpc_runtime::Scalar>::constant(0.2)
+                        * (moves[j][3usize] - previous);
+            }
+        }
+        if !finite(&grad) {
+            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         Ok(grad)
     }
@@ -22842,7 +23074,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
     }
     /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
     /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack): one linearisation along `moves`.
+    /// the side without its slack), by the adjoint: one pass simulating `moves` with
+    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+    /// gradient back. Overwrites the controller's linearisation (not its moves).
+    #[allow(clippy::all, unused_variables, unused_mut)]
     pub fn objective_gradient(
         &mut self,
         state: &AsrTrackerUnrolledState<T>,
@@ -22851,22 +23086,251 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
         params: &AsrTrackerUnrolledParams<T>,
     ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
-        self.ubar.copy_from_slice(moves.as_flattened());
-        self.linearize_at(state, reference, params)?;
-        let z = self.nominal_point();
-        let hz = self.qp.hessian_times(&z);
-        let grad: [T; 8usize] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
-        let mut grad = grad;
-        for r in 0..80usize {
-            let s = z[8usize + r];
-            if s > <T as ::mpc_runtime::Real>::ZERO {
-                let v = 8usize + r;
-                let weight = self.qp.g[v] + self.qp.h[v][v] * s;
-                let sign = -self.qp.a[r][v];
-                for c in 0..8usize {
-                    grad[c] += weight * sign * self.qp.a[r][c];
+        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        self.xbar[0] = state.to_array();
+        for k in 0..20usize {
+            let (next, jac) = AsrTrackerUnrolled::linearize(
+                &self.xbar[k],
+                &moves[k.min(1usize)],
+                &p,
+            );
+            self.jac[k] = jac;
+            let (obs, obs_jac) = AsrTrackerUnrolled::observe(&next, &p);
+            self.obs[k] = obs;
+            self.obs_jac[k] = obs_jac;
+            self.xbar[k + 1] = next;
+        }
+        let model_finite = self.xbar.iter().all(|r| finite(r))
+            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
+            && self.obs_jac.iter().all(|r| finite(r));
+        if !model_finite {
+            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+        }
+        let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 8usize];
+        let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 5usize];
+        for k in (0..20usize).rev() {
+            let obs = &self.obs[k];
+            let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 5usize];
+            dy[0usize]
+                += <T as ::mpc_runtime::Scalar>::constant(200.0)
+                    * (obs[0usize] - reference.track[k][0usize]);
+            dy[1usize]
+                += <T as ::mpc_runtime::Scalar>::constant(200.0)
+                    * (obs[1usize] - reference.track[k][1usize]);
+            dy[2usize]
+                += <T as ::mpc_runtime::Scalar>::constant(20.0)
+                    * (obs[2usize] - reference.track[k][2usize]);
+            let v = -p[0usize] - obs[3usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                dy[3usize]
+                    += -<T as ::mpc_runtime::Real>::ONE
+                        * (<T as ::mpc_runtime::Scalar>::constant(1000.0)
+                            + <T as ::mpc_runtime::Scalar>::constant(20.0) * v);
+            }
+            let v = obs[3usize] - p[0usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                dy[3usize]
+                    += <T as ::mpc_runtime::Real>::ONE
+                        * (<T as ::mpc_runtime::Scalar>::constant(1000.0)
+                            + <T as ::mpc_runtime::Scalar>::constant(20.0) * v);
+            }
+            let v = <T as ::mpc_runtime::Scalar>::constant(-2.0) - obs[4usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                dy[4usize]
+                    += -<T as ::mpc_runtime::Real>::ONE
+                        * (<T as ::mpc_runtime::Scalar>::constant(1000.0)
+                            + <T as ::mpc_runtime::Scalar>::constant(20.0) * v);
+            }
+            let v = obs[4usize] - <T as ::mpc_runtime::Scalar>::constant(2.0);
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                dy[4usize]
+                    += <T as ::mpc_runtime::Real>::ONE
+                        * (<T as ::mpc_runtime::Scalar>::constant(1000.0)
+                            + <T as ::mpc_runtime::Scalar>::constant(20.0) * v);
+            }
+            if k + 1 == 20usize {}
+            let c: [[T; 5usize]; 5usize] = [
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                ],
+            ];
+            for o in 0..5usize {
+                for i in 0..5usize {
+                    lambda[i] += dy[o] * c[o][i];
                 }
             }
+            let b: [[T; 4usize]; 5usize] = [
+                [
+                    self.jac[k][9usize],
+                    self.jac[k][10usize],
+                    self.jac[k][11usize],
+                    self.jac[k][12usize],
+                ],
+                [
+                    self.jac[k][13usize],
+                    self.jac[k][14usize],
+                    self.jac[k][15usize],
+                    self.jac[k][16usize],
+                ],
+                [
+                    self.jac[k][17usize],
+                    self.jac[k][18usize],
+                    self.jac[k][19usize],
+                    self.jac[k][20usize],
+                ],
+                [
+                    self.jac[k][21usize],
+                    self.jac[k][22usize],
+                    self.jac[k][23usize],
+                    self.jac[k][24usize],
+                ],
+                [
+                    self.jac[k][25usize],
+                    self.jac[k][26usize],
+                    self.jac[k][27usize],
+                    self.jac[k][28usize],
+                ],
+            ];
+            let m = k.min(1usize);
+            for i in 0..4usize {
+                for r in 0..5usize {
+                    grad[m * 4usize + i] += b[r][i] * lambda[r];
+                }
+            }
+            let a: [[T; 5usize]; 5usize] = [
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    self.jac[k][0usize],
+                    self.jac[k][1usize],
+                    self.jac[k][2usize],
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    self.jac[k][3usize],
+                    self.jac[k][4usize],
+                    self.jac[k][5usize],
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    self.jac[k][6usize],
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    self.jac[k][7usize],
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    self.jac[k][8usize],
+                ],
+            ];
+            lambda = ::core::array::from_fn(|i| {
+                let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                for r in 0..5usize {
+                    s += a[r][i] * lambda[r];
+                }
+                s
+            });
+        }
+        for j in 0..2usize {
+            let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            grad[j * 4usize + 0usize]
+                += <T as ::mpc_runtime::Scalar>::constant(0.02)
+                    * (moves[j][0usize] - uref[0usize])
+                    + <T as ::mpc_runtime::Scalar>::constant(0.2)
+                        * (moves[j][0usize] - previous);
+            if j > 0 {
+                grad[(j - 1) * 4usize + 0usize]
+                    -= <T as ::mpc_runtime::Scalar>::constant(0.2)
+                        * (moves[j][0usize] - previous);
+            }
+        }
+        for j in 0..2usize {
+            let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+            grad[j * 4usize + 1usize]
+                += <T as ::mpc_runtime::Scalar>::constant(0.02)
+                    * (moves[j][1usize] - uref[1usize])
+                    + <T as ::mpc_runtime::Scalar>::constant(0.2)
+                        * (moves[j][1usize] - previous);
+            if j > 0 {
+                grad[(j - 1) * 4usize + 1usize]
+                    -= <T as ::mpc_runtime::Scalar>::constant(0.2)
+                        * (moves[j][1usize] - previous);
+            }
+        }
+        for j in 0..2usize {
+            let previous = if j == 0 { uprev[2usize] } else { moves[j - 1][2usize] };
+            grad[j * 4usize + 2usize]
+                += <T as ::mpc_runtime::Scalar>::constant(0.02)
+                    * (moves[j][2usize] - uref[2usize])
+                    + <T as ::mpc_runtime::Scalar>::constant(0.2)
+                        * (moves[j][2usize] - previous);
+            if j > 0 {
+                grad[(j - 1) * 4usize + 2usize]
+                    -= <T as ::mpc_runtime::Scalar>::constant(0.2)
+                        * (moves[j][2usize] - previous);
+            }
+        }
+        for j in 0..2usize {
+            let previous = if j == 0 { uprev[3usize] } else { moves[j - 1][3usize] };
+            grad[j * 4usize + 3usize]
+                += <T as ::mpc_runtime::Scalar>::constant(0.02)
+                    * (moves[j][3usize] - uref[3usize])
+                    + <T as ::mpc_runtime::Scalar>::constant(0.2)
+                        * (moves[j][3usize] - previous);
+            if j > 0 {
+                grad[(j - 1) * 4usize + 3usize]
+                    -= <T as ::mpc_runtime::Scalar>::constant(0.2)
+                        * (moves[j][3usize] - previous);
+            }
+        }
+        if !finite(&grad) {
+            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         Ok(grad)
     }

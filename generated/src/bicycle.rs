@@ -5305,7 +5305,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Bicycle<T> {
     }
     /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
     /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack): one linearisation along `moves`.
+    /// the side without its slack), by the adjoint: one pass simulating `moves` with
+    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+    /// gradient back. Overwrites the controller's linearisation (not its moves).
+    #[allow(clippy::all, unused_variables, unused_mut)]
     pub fn objective_gradient(
         &mut self,
         state: &BicycleState<T>,
@@ -5314,11 +5317,156 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Bicycle<T> {
         params: &BicycleParams<T>,
     ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
-        self.ubar.copy_from_slice(moves.as_flattened());
-        self.linearize_at(state, reference, params)?;
-        let z = self.nominal_point();
-        let hz = self.qp.hessian_times(&z);
-        let grad: [T; 6usize] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
+        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        self.xbar[0] = state.to_array();
+        for k in 0..15usize {
+            let (next, jac) = Bicycle::linearize(
+                &self.xbar[k],
+                &moves[k.min(2usize)],
+                &p,
+            );
+            self.jac[k] = jac;
+            let (obs, obs_jac) = Bicycle::observe(&next, &p);
+            self.obs[k] = obs;
+            self.obs_jac[k] = obs_jac;
+            self.xbar[k + 1] = next;
+        }
+        let model_finite = self.xbar.iter().all(|r| finite(r))
+            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
+            && self.obs_jac.iter().all(|r| finite(r));
+        if !model_finite {
+            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+        }
+        let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+        let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+        for k in (0..15usize).rev() {
+            let obs = &self.obs[k];
+            let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+            dy[0usize]
+                += <T as ::mpc_runtime::Scalar>::constant(10.0)
+                    * (obs[0usize] - reference.track[k][0usize]);
+            dy[1usize]
+                += <T as ::mpc_runtime::Scalar>::constant(10.0)
+                    * (obs[1usize] - reference.track[k][1usize]);
+            dy[2usize]
+                += <T as ::mpc_runtime::Scalar>::constant(2.0)
+                    * (obs[2usize] - reference.track[k][2usize]);
+            dy[3usize]
+                += <T as ::mpc_runtime::Scalar>::constant(2.0)
+                    * (obs[3usize] - reference.track[k][3usize]);
+            if k + 1 == 15usize {}
+            let c: [[T; 4usize]; 4usize] = [
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                ],
+            ];
+            for o in 0..4usize {
+                for i in 0..4usize {
+                    lambda[i] += dy[o] * c[o][i];
+                }
+            }
+            let b: [[T; 2usize]; 4usize] = [
+                [self.jac[k][5usize], self.jac[k][6usize]],
+                [self.jac[k][7usize], self.jac[k][8usize]],
+                [self.jac[k][9usize], self.jac[k][10usize]],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.1),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+            ];
+            let m = k.min(2usize);
+            for i in 0..2usize {
+                for r in 0..4usize {
+                    grad[m * 2usize + i] += b[r][i] * lambda[r];
+                }
+            }
+            let a: [[T; 4usize]; 4usize] = [
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    self.jac[k][0usize],
+                    self.jac[k][1usize],
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    self.jac[k][2usize],
+                    self.jac[k][3usize],
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    self.jac[k][4usize],
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                ],
+            ];
+            lambda = ::core::array::from_fn(|i| {
+                let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                for r in 0..4usize {
+                    s += a[r][i] * lambda[r];
+                }
+                s
+            });
+        }
+        for j in 0..3usize {
+            let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            grad[j * 2usize + 0usize]
+                += <T as ::mpc_runtime::Scalar>::constant(0.2)
+                    * (moves[j][0usize] - uref[0usize])
+                    + <T as ::mpc_runtime::Scalar>::constant(0.2)
+                        * (moves[j][0usize] - previous);
+            if j > 0 {
+                grad[(j - 1) * 2usize + 0usize]
+                    -= <T as ::mpc_runtime::Scalar>::constant(0.2)
+                        * (moves[j][0usize] - previous);
+            }
+        }
+        for j in 0..3usize {
+            let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+            grad[j * 2usize + 1usize]
+                += <T as ::mpc_runtime::Scalar>::constant(1.0)
+                    * (moves[j][1usize] - uref[1usize])
+                    + <T as ::mpc_runtime::Scalar>::constant(0.2)
+                        * (moves[j][1usize] - previous);
+            if j > 0 {
+                grad[(j - 1) * 2usize + 1usize]
+                    -= <T as ::mpc_runtime::Scalar>::constant(0.2)
+                        * (moves[j][1usize] - previous);
+            }
+        }
+        if !finite(&grad) {
+            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+        }
         Ok(grad)
     }
     ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.

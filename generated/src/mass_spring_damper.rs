@@ -6922,7 +6922,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
     }
     /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
     /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack): one linearisation along `moves`.
+    /// the side without its slack), by the adjoint: one pass simulating `moves` with
+    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+    /// gradient back. Overwrites the controller's linearisation (not its moves).
+    #[allow(clippy::all, unused_variables, unused_mut)]
     pub fn objective_gradient(
         &mut self,
         state: &MassSpringDamperState<T>,
@@ -6931,22 +6934,117 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
         params: &MassSpringDamperParams<T>,
     ) -> Result<[T; 4usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
-        self.ubar.copy_from_slice(moves.as_flattened());
-        self.linearize_at(state, reference, params)?;
-        let z = self.nominal_point();
-        let hz = self.qp.hessian_times(&z);
-        let grad: [T; 4usize] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
-        let mut grad = grad;
-        for r in 0..60usize {
-            let s = z[4usize + r];
-            if s > <T as ::mpc_runtime::Real>::ZERO {
-                let v = 4usize + r;
-                let weight = self.qp.g[v] + self.qp.h[v][v] * s;
-                let sign = -self.qp.a[r][v];
-                for c in 0..4usize {
-                    grad[c] += weight * sign * self.qp.a[r][c];
+        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        self.xbar[0] = state.to_array();
+        for k in 0..30usize {
+            let (next, jac) = MassSpringDamper::linearize(
+                &self.xbar[k],
+                &moves[k.min(3usize)],
+                &p,
+            );
+            self.jac[k] = jac;
+            let (obs, obs_jac) = MassSpringDamper::observe(&next, &p);
+            self.obs[k] = obs;
+            self.obs_jac[k] = obs_jac;
+            self.xbar[k + 1] = next;
+        }
+        let model_finite = self.xbar.iter().all(|r| finite(r))
+            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
+            && self.obs_jac.iter().all(|r| finite(r));
+        if !model_finite {
+            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+        }
+        let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+        let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+        for k in (0..30usize).rev() {
+            let obs = &self.obs[k];
+            let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+            dy[0usize]
+                += <T as ::mpc_runtime::Scalar>::constant(100.0)
+                    * (obs[0usize] - reference.track[k][0usize]);
+            let v = <T as ::mpc_runtime::Scalar>::constant(-0.8) - obs[1usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                dy[1usize]
+                    += -<T as ::mpc_runtime::Real>::ONE
+                        * (<T as ::mpc_runtime::Scalar>::constant(200.0)
+                            + <T as ::mpc_runtime::Scalar>::constant(4.0) * v);
+            }
+            let v = obs[1usize] - <T as ::mpc_runtime::Scalar>::constant(0.8);
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                dy[1usize]
+                    += <T as ::mpc_runtime::Real>::ONE
+                        * (<T as ::mpc_runtime::Scalar>::constant(200.0)
+                            + <T as ::mpc_runtime::Scalar>::constant(4.0) * v);
+            }
+            if k + 1 == 30usize {
+                dy[0usize]
+                    += <T as ::mpc_runtime::Scalar>::constant(200.0)
+                        * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += <T as ::mpc_runtime::Scalar>::constant(20.0)
+                        * (obs[1usize] - reference.track[k][1usize]);
+            }
+            let c: [[T; 2usize]; 2usize] = [
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                ],
+            ];
+            for o in 0..2usize {
+                for i in 0..2usize {
+                    lambda[i] += dy[o] * c[o][i];
                 }
             }
+            let b: [[T; 1usize]; 2usize] = [
+                [<T as ::mpc_runtime::Scalar>::constant(0.0012324583333333332)],
+                [<T as ::mpc_runtime::Scalar>::constant(0.04893153333333333)],
+            ];
+            let m = k.min(3usize);
+            for i in 0..1usize {
+                for r in 0..2usize {
+                    grad[m * 1usize + i] += b[r][i] * lambda[r];
+                }
+            }
+            let a: [[T; 2usize]; 2usize] = [
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.9950701666666667),
+                    <T as ::mpc_runtime::Scalar>::constant(0.04893153333333333),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(-0.19572613333333333),
+                    <T as ::mpc_runtime::Scalar>::constant(0.9559249400000001),
+                ],
+            ];
+            lambda = ::core::array::from_fn(|i| {
+                let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                for r in 0..2usize {
+                    s += a[r][i] * lambda[r];
+                }
+                s
+            });
+        }
+        for j in 0..4usize {
+            let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            grad[j * 1usize + 0usize]
+                += <T as ::mpc_runtime::Scalar>::constant(0.02)
+                    * (moves[j][0usize] - uref[0usize])
+                    + <T as ::mpc_runtime::Scalar>::constant(0.1)
+                        * (moves[j][0usize] - previous);
+            if j > 0 {
+                grad[(j - 1) * 1usize + 0usize]
+                    -= <T as ::mpc_runtime::Scalar>::constant(0.1)
+                        * (moves[j][0usize] - previous);
+            }
+        }
+        if !finite(&grad) {
+            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         Ok(grad)
     }

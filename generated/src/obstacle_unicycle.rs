@@ -361,6 +361,60 @@ impl ObstacleUnicycle {
         let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.5) / t115;
         t116
     }
+    ///Penalty 0's gradient alone (what the objective's gradient sums).
+    #[allow(unused_variables, clippy::all)]
+    pub fn penalty0_gradient<S: ::mpc_runtime::Scalar>(
+        x: &[S; 3usize],
+        p: &[S; 0usize],
+        e: &[S; 3usize],
+    ) -> [S; 2usize] {
+        let t0: S = x[0usize];
+        let t1: S = x[1usize];
+        let t94: S = e[0usize];
+        let t95: S = e[1usize];
+        let t96: S = e[2usize];
+        let t98: S = t0 - t94;
+        let t99: S = ::mpc_runtime::Scalar::powi(t98, 2i32);
+        let t100: S = t1 - t95;
+        let t101: S = ::mpc_runtime::Scalar::powi(t100, 2i32);
+        let t102: S = t99 + t101;
+        let t105: S = t102 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
+        let t106: S = ::mpc_runtime::Scalar::sqrt(t105);
+        let t107: S = t106 - t96;
+        let t108: S = ::mpc_runtime::Scalar::powi(t107, 2i32);
+        let t109: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t108;
+        let t110: S = ::mpc_runtime::Scalar::sqrt(t109);
+        let t111: S = t107 + t110;
+        let t112: S = ::mpc_runtime::Scalar::powi(t111, 2i32);
+        let t114: S = t112 / <S as ::mpc_runtime::Scalar>::constant(4.0);
+        let t115: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t114;
+        let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.5) / t115;
+        let t254: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t98;
+        let t255: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t106;
+        let t256: S = t254 / t255;
+        let t257: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t107;
+        let t258: S = t256 * t257;
+        let t259: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t110;
+        let t260: S = t258 / t259;
+        let t261: S = t256 + t260;
+        let t262: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t111;
+        let t263: S = t261 * t262;
+        let t264: S = t263 / <S as ::mpc_runtime::Scalar>::constant(4.0);
+        let t265: S = t116 * t264;
+        let t266: S = -t265;
+        let t267: S = t266 / t115;
+        let t268: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t100;
+        let t269: S = t268 / t255;
+        let t270: S = t257 * t269;
+        let t271: S = t270 / t259;
+        let t272: S = t269 + t271;
+        let t273: S = t262 * t272;
+        let t274: S = t273 / <S as ::mpc_runtime::Scalar>::constant(4.0);
+        let t275: S = t116 * t274;
+        let t276: S = -t275;
+        let t277: S = t276 / t115;
+        [t267, t277]
+    }
     ///The declared continuous dynamics: `x' = f(x, u, p)`.
     #[allow(unused_variables, clippy::all)]
     pub fn dynamics<S: ::mpc_runtime::Scalar>(
@@ -5546,7 +5600,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
     }
     /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
     /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack): one linearisation along `moves`.
+    /// the side without its slack), by the adjoint: one pass simulating `moves` with
+    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+    /// gradient back. Overwrites the controller's linearisation (not its moves).
+    #[allow(clippy::all, unused_variables, unused_mut)]
     pub fn objective_gradient(
         &mut self,
         state: &ObstacleUnicycleState<T>,
@@ -5555,11 +5612,138 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
         params: &ObstacleUnicycleParams<T>,
     ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
-        self.ubar.copy_from_slice(moves.as_flattened());
-        self.linearize_at(state, reference, params)?;
-        let z = self.nominal_point();
-        let hz = self.qp.hessian_times(&z);
-        let grad: [T; 6usize] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
+        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        self.xbar[0] = state.to_array();
+        for k in 0..15usize {
+            let (next, jac) = ObstacleUnicycle::linearize(
+                &self.xbar[k],
+                &moves[k.min(2usize)],
+                &p,
+            );
+            self.jac[k] = jac;
+            let (obs, obs_jac) = ObstacleUnicycle::observe(&next, &p);
+            self.obs[k] = obs;
+            self.obs_jac[k] = obs_jac;
+            let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+            for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
+                let grad = ObstacleUnicycle::penalty0_gradient(&next, &p, &e);
+                for i in 0..2usize {
+                    g[i] += grad[i];
+                }
+            }
+            self.pen0_g[k] = g;
+            self.xbar[k + 1] = next;
+        }
+        let model_finite = self.xbar.iter().all(|r| finite(r))
+            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
+            && self.obs_jac.iter().all(|r| finite(r))
+            && self.pen0_g.iter().all(|r| finite(r));
+        if !model_finite {
+            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+        }
+        let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+        let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+        for k in (0..15usize).rev() {
+            let obs = &self.obs[k];
+            let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+            dy[0usize]
+                += <T as ::mpc_runtime::Scalar>::constant(10.0)
+                    * (obs[0usize] - reference.track[k][0usize]);
+            dy[1usize]
+                += <T as ::mpc_runtime::Scalar>::constant(10.0)
+                    * (obs[1usize] - reference.track[k][1usize]);
+            if k + 1 == 15usize {}
+            let c: [[T; 3usize]; 2usize] = [
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+            ];
+            for o in 0..2usize {
+                for i in 0..3usize {
+                    lambda[i] += dy[o] * c[o][i];
+                }
+            }
+            for (i, s) in [0usize, 1usize].iter().enumerate() {
+                lambda[*s] += self.pen0_g[k][i];
+            }
+            let b: [[T; 2usize]; 3usize] = [
+                [self.jac[k][2usize], self.jac[k][3usize]],
+                [self.jac[k][4usize], self.jac[k][5usize]],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.1),
+                ],
+            ];
+            let m = k.min(2usize);
+            for i in 0..2usize {
+                for r in 0..3usize {
+                    grad[m * 2usize + i] += b[r][i] * lambda[r];
+                }
+            }
+            let a: [[T; 3usize]; 3usize] = [
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    self.jac[k][0usize],
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    self.jac[k][1usize],
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                ],
+            ];
+            lambda = ::core::array::from_fn(|i| {
+                let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                for r in 0..3usize {
+                    s += a[r][i] * lambda[r];
+                }
+                s
+            });
+        }
+        for j in 0..3usize {
+            let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            grad[j * 2usize + 0usize]
+                += <T as ::mpc_runtime::Scalar>::constant(0.2)
+                    * (moves[j][0usize] - uref[0usize])
+                    + <T as ::mpc_runtime::Scalar>::constant(0.1)
+                        * (moves[j][0usize] - previous);
+            if j > 0 {
+                grad[(j - 1) * 2usize + 0usize]
+                    -= <T as ::mpc_runtime::Scalar>::constant(0.1)
+                        * (moves[j][0usize] - previous);
+            }
+        }
+        for j in 0..3usize {
+            let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+            grad[j * 2usize + 1usize]
+                += <T as ::mpc_runtime::Scalar>::constant(0.2)
+                    * (moves[j][1usize] - uref[1usize])
+                    + <T as ::mpc_runtime::Scalar>::constant(0.1)
+                        * (moves[j][1usize] - previous);
+            if j > 0 {
+                grad[(j - 1) * 2usize + 1usize]
+                    -= <T as ::mpc_runtime::Scalar>::constant(0.1)
+                        * (moves[j][1usize] - previous);
+            }
+        }
+        if !finite(&grad) {
+            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+        }
         Ok(grad)
     }
     ///Solves one step: runs up to 200 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
@@ -5801,5 +5985,3946 @@ for ObstacleUnicycle<T> {
     }
     fn reset(&mut self) {
         ObstacleUnicycle::reset(self)
+    }
+}
+
+/// A unicycle that tracks a path and keeps clear of up to four obstacles.
+///
+///The controller's workspace: its QP (6 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`ObstacleUnicycleExact::solve`] allocates nothing.
+#[derive(Clone, Debug)]
+pub struct ObstacleUnicycleExact<T = f64> {
+    qp: ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+    solver: ::mpc_runtime::qp::DenseQpSolver<T, 6usize, 0usize>,
+    moves: [[T; 2usize]; 3usize],
+    ubar: [T; 6usize],
+    xbar: [[T; 3usize]; 16usize],
+    jac: [[T; 16usize]; 15usize],
+    obs: [[T; 2usize]; 15usize],
+    obs_jac: [[T; 0usize]; 15usize],
+    pen0_h: [[T; 3usize]; 15usize],
+    pen0_g: [[T; 2usize]; 15usize],
+    sens: [[T; 6usize]; 3usize],
+    hsum: [[T; 6usize]; 6usize],
+    gsum: [T; 6usize],
+    curv: [[T; 21usize]; 3usize],
+    z: [T; 6usize],
+    y_bounds: [T; 6usize],
+    y_rows: [T; 0usize],
+}
+///The states of [`ObstacleUnicycleExact`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ObstacleUnicycleExactState<S = f64> {
+    #[allow(missing_docs)]
+    pub x: S,
+    #[allow(missing_docs)]
+    pub y: S,
+    #[allow(missing_docs)]
+    pub theta: S,
+}
+impl<S: Copy> ObstacleUnicycleExactState<S> {
+    /// The values in declaration order.
+    pub fn to_array(&self) -> [S; 3usize] {
+        [self.x, self.y, self.theta]
+    }
+    /// The record of values in declaration order.
+    #[allow(unused_variables)]
+    pub fn from_array(values: [S; 3usize]) -> Self {
+        Self {
+            x: values[0usize],
+            y: values[1usize],
+            theta: values[2usize],
+        }
+    }
+}
+///The inputs of [`ObstacleUnicycleExact`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ObstacleUnicycleExactInput<S = f64> {
+    #[allow(missing_docs)]
+    pub v: S,
+    #[allow(missing_docs)]
+    pub w: S,
+}
+impl<S: Copy> ObstacleUnicycleExactInput<S> {
+    /// The values in declaration order.
+    pub fn to_array(&self) -> [S; 2usize] {
+        [self.v, self.w]
+    }
+    /// The record of values in declaration order.
+    #[allow(unused_variables)]
+    pub fn from_array(values: [S; 2usize]) -> Self {
+        Self {
+            v: values[0usize],
+            w: values[1usize],
+        }
+    }
+}
+///One entry of [`ObstacleUnicycleExact`]'s run-time array `obstacles`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ObstacleUnicycleExactObstaclesEntry<S = f64> {
+    #[allow(missing_docs)]
+    pub ox: S,
+    #[allow(missing_docs)]
+    pub oy: S,
+    #[allow(missing_docs)]
+    pub radius: S,
+}
+impl<S: Copy> ObstacleUnicycleExactObstaclesEntry<S> {
+    /// The values in declaration order.
+    pub fn to_array(&self) -> [S; 3usize] {
+        [self.ox, self.oy, self.radius]
+    }
+    /// The record of values in declaration order.
+    #[allow(unused_variables)]
+    pub fn from_array(values: [S; 3usize]) -> Self {
+        Self {
+            ox: values[0usize],
+            oy: values[1usize],
+            radius: values[2usize],
+        }
+    }
+}
+///The run-time parameters of [`ObstacleUnicycleExact`], given at each solve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ObstacleUnicycleExactParams<S = f64> {
+    ///Up to 4 entries, the first `len()` in use.
+    pub obstacles: ::mpc_runtime::mpc::Slots<
+        ObstacleUnicycleExactObstaclesEntry<S>,
+        4usize,
+    >,
+}
+impl<S: Copy + Default> Default for ObstacleUnicycleExactParams<S> {
+    fn default() -> Self {
+        Self {
+            obstacles: Default::default(),
+        }
+    }
+}
+impl<S: Copy> ObstacleUnicycleExactParams<S> {
+    /// The scalar parameters in declaration order.
+    pub fn scalars(&self) -> [S; 0usize] {
+        []
+    }
+}
+impl<S: Copy + Default> ObstacleUnicycleExactParams<S> {
+    /// Parameters with these scalars (in declaration order) and empty arrays.
+    #[allow(unused_variables)]
+    pub fn from_scalars(values: [S; 0usize]) -> Self {
+        Self { ..Default::default() }
+    }
+}
+impl<S: ::mpc_runtime::Real> ObstacleUnicycleExactParams<S> {
+    /// Whether every scalar and every entry in use is finite.
+    pub fn is_finite(&self) -> bool {
+        self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+            && self
+                .obstacles
+                .as_slice()
+                .iter()
+                .all(|e| e.to_array().iter().all(|v| ::mpc_runtime::Real::is_finite(*v)))
+    }
+}
+///What [`ObstacleUnicycleExact`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..15`), over the columns `[x, y]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ObstacleUnicycleExactReference<S = f64> {
+    /// Row `k`: the reference for stage `k + 1`.
+    pub track: [[S; 2usize]; 15usize],
+    /// The input reference of the input weight.
+    pub input: ObstacleUnicycleExactInput<S>,
+    /// The input applied before this step: the increments' starting point.
+    pub previous_input: ObstacleUnicycleExactInput<S>,
+}
+impl<S: Copy + Default> Default for ObstacleUnicycleExactReference<S> {
+    fn default() -> Self {
+        Self {
+            track: [[S::default(); 2usize]; 15usize],
+            input: Default::default(),
+            previous_input: Default::default(),
+        }
+    }
+}
+impl<S: Copy + Default> ObstacleUnicycleExactReference<S> {
+    /// The same reference row at every stage.
+    pub fn constant(row: [S; 2usize]) -> Self {
+        Self {
+            track: [row; 15usize],
+            ..Default::default()
+        }
+    }
+}
+///The answer of [`ObstacleUnicycleExact::solve`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ObstacleUnicycleExactStep<T = f64> {
+    /// The input to apply now: the first move.
+    pub input: ObstacleUnicycleExactInput<T>,
+    /// All moves; the last is held to the end of the horizon.
+    pub moves: [ObstacleUnicycleExactInput<T>; 3usize],
+    /// The predicted states `x_1 .. x_Np`: the model simulated under the moves.
+    pub states: [ObstacleUnicycleExactState<T>; 15usize],
+    /// The slacks of the soft bounds (bound, side, then stage order).
+    pub slacks: [T; 0usize],
+    /// The objective of the returned moves (the model simulated).
+    pub objective: T,
+    /// Linearisations solved as QPs: SQP iterations (1 in the other modes).
+    pub iterations: usize,
+    /// QP working-set changes, over all iterations.
+    pub qp_iterations: usize,
+    /// The scaled KKT residual: at the returned moves for `sqp`, at the linearisation
+    /// point for the one-iteration modes.
+    pub kkt_residual: T,
+    /// The last line-search step (1 for a full step, and in the modes without one).
+    pub step_length: T,
+    /// How the solve ended.
+    pub status: ::mpc_runtime::mpc::Status,
+    /// The largest violation of an increment row (0 when converged).
+    pub max_row_violation: T,
+    /// How far the QP's moves lay outside the hard input bounds before they were
+    /// put onto them (at most the QP's tolerance): the raw solver output's
+    /// violation, since nothing else moves the inputs.
+    pub bound_projection: T,
+    /// Arithmetic operations of this solve: the generated part counted exactly,
+    /// the QP solver's part estimated from its iterations.
+    pub operations: usize,
+}
+impl ObstacleUnicycleExact {
+    /// Number of states.
+    pub const STATES: usize = 3usize;
+    /// Number of inputs.
+    pub const INPUTS: usize = 2usize;
+    /// Number of scalar run-time parameters.
+    pub const PARAMS: usize = 0usize;
+    /// Number of declared outputs.
+    pub const OUTPUTS: usize = 0usize;
+    /// Prediction horizon `Np`.
+    pub const HORIZON: usize = 15usize;
+    /// Control moves `Nc` (the last one held to `Np`).
+    pub const MOVES: usize = 3usize;
+    /// Columns of the reference window.
+    pub const REFERENCE: usize = 2usize;
+    /// Slack variables (one per soft bound, side and stage).
+    pub const SLACKS: usize = 0usize;
+    /// Variables of the condensed QP: the moves, then the slacks.
+    pub const QP_VARIABLES: usize = 6usize;
+    /// General rows of the condensed QP: the soft rows, then the increment rows.
+    pub const QP_ROWS: usize = 0usize;
+    ///Penalty 0 at a state (and an entry of its array): its value, its gradient in its arguments `(x, y)` and their Hessian (packed lower triangle).
+    #[allow(unused_variables, clippy::all)]
+    pub fn penalty0<S: ::mpc_runtime::Scalar>(
+        x: &[S; 3usize],
+        p: &[S; 0usize],
+        e: &[S; 3usize],
+    ) -> (S, [S; 2usize], [S; 3usize]) {
+        let t0: S = x[0usize];
+        let t1: S = x[1usize];
+        let t94: S = e[0usize];
+        let t95: S = e[1usize];
+        let t96: S = e[2usize];
+        let t98: S = t0 - t94;
+        let t99: S = ::mpc_runtime::Scalar::powi(t98, 2i32);
+        let t100: S = t1 - t95;
+        let t101: S = ::mpc_runtime::Scalar::powi(t100, 2i32);
+        let t102: S = t99 + t101;
+        let t105: S = t102 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
+        let t106: S = ::mpc_runtime::Scalar::sqrt(t105);
+        let t107: S = t106 - t96;
+        let t108: S = ::mpc_runtime::Scalar::powi(t107, 2i32);
+        let t109: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t108;
+        let t110: S = ::mpc_runtime::Scalar::sqrt(t109);
+        let t111: S = t107 + t110;
+        let t112: S = ::mpc_runtime::Scalar::powi(t111, 2i32);
+        let t114: S = t112 / <S as ::mpc_runtime::Scalar>::constant(4.0);
+        let t115: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t114;
+        let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.5) / t115;
+        let t254: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t98;
+        let t255: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t106;
+        let t256: S = t254 / t255;
+        let t257: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t107;
+        let t258: S = t256 * t257;
+        let t259: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t110;
+        let t260: S = t258 / t259;
+        let t261: S = t256 + t260;
+        let t262: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t111;
+        let t263: S = t261 * t262;
+        let t264: S = t263 / <S as ::mpc_runtime::Scalar>::constant(4.0);
+        let t265: S = t116 * t264;
+        let t266: S = -t265;
+        let t267: S = t266 / t115;
+        let t268: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t100;
+        let t269: S = t268 / t255;
+        let t270: S = t257 * t269;
+        let t271: S = t270 / t259;
+        let t272: S = t269 + t271;
+        let t273: S = t262 * t272;
+        let t274: S = t273 / <S as ::mpc_runtime::Scalar>::constant(4.0);
+        let t275: S = t116 * t274;
+        let t276: S = -t275;
+        let t277: S = t276 / t115;
+        let t476: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t256;
+        let t477: S = t256 * t476;
+        let t478: S = <S as ::mpc_runtime::Scalar>::constant(2.0) - t477;
+        let t479: S = t478 / t255;
+        let t480: S = t257 * t479;
+        let t481: S = t477 + t480;
+        let t482: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t260;
+        let t483: S = t260 * t482;
+        let t484: S = t481 - t483;
+        let t485: S = t484 / t259;
+        let t486: S = t479 + t485;
+        let t487: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t261;
+        let t488: S = t262 * t486;
+        let t489: S = t261 * t487;
+        let t490: S = t488 + t489;
+        let t491: S = t490 / <S as ::mpc_runtime::Scalar>::constant(4.0);
+        let t492: S = t264 * t267;
+        let t493: S = t116 * t491;
+        let t494: S = t492 + t493;
+        let t495: S = -t494;
+        let t496: S = t495 - t492;
+        let t497: S = t496 / t115;
+        let t498: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t269;
+        let t504: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t271;
+        let t509: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t272;
+        let t514: S = t264 * t277;
+        let t518: S = t267 * t274;
+        let t521: S = t269 * t476;
+        let t522: S = -t521;
+        let t523: S = t522 / t255;
+        let t524: S = t257 * t523;
+        let t525: S = t521 + t524;
+        let t526: S = t271 * t482;
+        let t527: S = t525 - t526;
+        let t528: S = t527 / t259;
+        let t529: S = t523 + t528;
+        let t530: S = t272 * t487;
+        let t531: S = t262 * t529;
+        let t532: S = t530 + t531;
+        let t533: S = t532 / <S as ::mpc_runtime::Scalar>::constant(4.0);
+        let t534: S = t116 * t533;
+        let t535: S = t518 + t534;
+        let t536: S = -t535;
+        let t537: S = t536 - t514;
+        let t538: S = t537 / t115;
+        let t539: S = t269 * t498;
+        let t540: S = <S as ::mpc_runtime::Scalar>::constant(2.0) - t539;
+        let t541: S = t540 / t255;
+        let t542: S = t257 * t541;
+        let t543: S = t539 + t542;
+        let t544: S = t271 * t504;
+        let t545: S = t543 - t544;
+        let t546: S = t545 / t259;
+        let t547: S = t541 + t546;
+        let t548: S = t272 * t509;
+        let t549: S = t262 * t547;
+        let t550: S = t548 + t549;
+        let t551: S = t550 / <S as ::mpc_runtime::Scalar>::constant(4.0);
+        let t552: S = t274 * t277;
+        let t553: S = t116 * t551;
+        let t554: S = t552 + t553;
+        let t555: S = -t554;
+        let t556: S = t555 - t552;
+        let t557: S = t556 / t115;
+        (t116, [t267, t277], [t497, t538, t557])
+    }
+    ///Penalty 0's value alone (what the objective sums).
+    #[allow(unused_variables, clippy::all)]
+    pub fn penalty0_value<S: ::mpc_runtime::Scalar>(
+        x: &[S; 3usize],
+        p: &[S; 0usize],
+        e: &[S; 3usize],
+    ) -> S {
+        let t0: S = x[0usize];
+        let t1: S = x[1usize];
+        let t94: S = e[0usize];
+        let t95: S = e[1usize];
+        let t96: S = e[2usize];
+        let t98: S = t0 - t94;
+        let t99: S = ::mpc_runtime::Scalar::powi(t98, 2i32);
+        let t100: S = t1 - t95;
+        let t101: S = ::mpc_runtime::Scalar::powi(t100, 2i32);
+        let t102: S = t99 + t101;
+        let t105: S = t102 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
+        let t106: S = ::mpc_runtime::Scalar::sqrt(t105);
+        let t107: S = t106 - t96;
+        let t108: S = ::mpc_runtime::Scalar::powi(t107, 2i32);
+        let t109: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t108;
+        let t110: S = ::mpc_runtime::Scalar::sqrt(t109);
+        let t111: S = t107 + t110;
+        let t112: S = ::mpc_runtime::Scalar::powi(t111, 2i32);
+        let t114: S = t112 / <S as ::mpc_runtime::Scalar>::constant(4.0);
+        let t115: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t114;
+        let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.5) / t115;
+        t116
+    }
+    ///Penalty 0's gradient alone (what the objective's gradient sums).
+    #[allow(unused_variables, clippy::all)]
+    pub fn penalty0_gradient<S: ::mpc_runtime::Scalar>(
+        x: &[S; 3usize],
+        p: &[S; 0usize],
+        e: &[S; 3usize],
+    ) -> [S; 2usize] {
+        let t0: S = x[0usize];
+        let t1: S = x[1usize];
+        let t94: S = e[0usize];
+        let t95: S = e[1usize];
+        let t96: S = e[2usize];
+        let t98: S = t0 - t94;
+        let t99: S = ::mpc_runtime::Scalar::powi(t98, 2i32);
+        let t100: S = t1 - t95;
+        let t101: S = ::mpc_runtime::Scalar::powi(t100, 2i32);
+        let t102: S = t99 + t101;
+        let t105: S = t102 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
+        let t106: S = ::mpc_runtime::Scalar::sqrt(t105);
+        let t107: S = t106 - t96;
+        let t108: S = ::mpc_runtime::Scalar::powi(t107, 2i32);
+        let t109: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t108;
+        let t110: S = ::mpc_runtime::Scalar::sqrt(t109);
+        let t111: S = t107 + t110;
+        let t112: S = ::mpc_runtime::Scalar::powi(t111, 2i32);
+        let t114: S = t112 / <S as ::mpc_runtime::Scalar>::constant(4.0);
+        let t115: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t114;
+        let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.5) / t115;
+        let t254: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t98;
+        let t255: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t106;
+        let t256: S = t254 / t255;
+        let t257: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t107;
+        let t258: S = t256 * t257;
+        let t259: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t110;
+        let t260: S = t258 / t259;
+        let t261: S = t256 + t260;
+        let t262: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t111;
+        let t263: S = t261 * t262;
+        let t264: S = t263 / <S as ::mpc_runtime::Scalar>::constant(4.0);
+        let t265: S = t116 * t264;
+        let t266: S = -t265;
+        let t267: S = t266 / t115;
+        let t268: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t100;
+        let t269: S = t268 / t255;
+        let t270: S = t257 * t269;
+        let t271: S = t270 / t259;
+        let t272: S = t269 + t271;
+        let t273: S = t262 * t272;
+        let t274: S = t273 / <S as ::mpc_runtime::Scalar>::constant(4.0);
+        let t275: S = t116 * t274;
+        let t276: S = -t275;
+        let t277: S = t276 / t115;
+        [t267, t277]
+    }
+    ///The declared continuous dynamics: `x' = f(x, u, p)`.
+    #[allow(unused_variables, clippy::all)]
+    pub fn dynamics<S: ::mpc_runtime::Scalar>(
+        x: &[S; 3usize],
+        u: &[S; 2usize],
+        p: &[S; 0usize],
+    ) -> [S; 3usize] {
+        let t2: S = x[2usize];
+        let t3: S = u[0usize];
+        let t4: S = u[1usize];
+        let t5: S = ::mpc_runtime::Scalar::cos(t2);
+        let t6: S = t3 * t5;
+        let t7: S = ::mpc_runtime::Scalar::sin(t2);
+        let t8: S = t3 * t7;
+        [t6, t8, t4]
+    }
+    /// The discrete model over one sample: the declared dynamics, discretised.
+    #[allow(unused_variables, clippy::all)]
+    pub fn step<S: ::mpc_runtime::Scalar>(
+        x: &[S; 3usize],
+        u: &[S; 2usize],
+        p: &[S; 0usize],
+    ) -> [S; 3usize] {
+        let t0: S = x[0usize];
+        let t1: S = x[1usize];
+        let t2: S = x[2usize];
+        let t3: S = u[0usize];
+        let t4: S = u[1usize];
+        let t5: S = ::mpc_runtime::Scalar::cos(t2);
+        let t6: S = t3 * t5;
+        let t7: S = ::mpc_runtime::Scalar::sin(t2);
+        let t8: S = t3 * t7;
+        let t14: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.025);
+        let t15: S = t2 + t14;
+        let t16: S = ::mpc_runtime::Scalar::cos(t15);
+        let t17: S = t3 * t16;
+        let t18: S = ::mpc_runtime::Scalar::sin(t15);
+        let t19: S = t3 * t18;
+        let t29: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.05);
+        let t30: S = t2 + t29;
+        let t31: S = ::mpc_runtime::Scalar::cos(t30);
+        let t32: S = t3 * t31;
+        let t33: S = ::mpc_runtime::Scalar::sin(t30);
+        let t34: S = t3 * t33;
+        let t35: S = t17 + t17;
+        let t37: S = t35 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t38: S = t6 + t37;
+        let t39: S = t32 + t38;
+        let t41: S = t39 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333);
+        let t42: S = t0 + t41;
+        let t43: S = t19 + t19;
+        let t44: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t43;
+        let t45: S = t8 + t44;
+        let t46: S = t34 + t45;
+        let t47: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t46;
+        let t48: S = t1 + t47;
+        let t49: S = t4 + t4;
+        let t50: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t49;
+        let t51: S = t4 + t50;
+        let t52: S = t4 + t51;
+        let t53: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t52;
+        let t54: S = t2 + t53;
+        let t55: S = ::mpc_runtime::Scalar::cos(t54);
+        let t56: S = t3 * t55;
+        let t57: S = ::mpc_runtime::Scalar::sin(t54);
+        let t58: S = t3 * t57;
+        let t63: S = t14 + t54;
+        let t64: S = ::mpc_runtime::Scalar::cos(t63);
+        let t65: S = t3 * t64;
+        let t66: S = ::mpc_runtime::Scalar::sin(t63);
+        let t67: S = t3 * t66;
+        let t76: S = t29 + t54;
+        let t77: S = ::mpc_runtime::Scalar::cos(t76);
+        let t78: S = t3 * t77;
+        let t79: S = ::mpc_runtime::Scalar::sin(t76);
+        let t80: S = t3 * t79;
+        let t81: S = t65 + t65;
+        let t82: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t81;
+        let t83: S = t56 + t82;
+        let t84: S = t78 + t83;
+        let t85: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t84;
+        let t86: S = t42 + t85;
+        let t87: S = t67 + t67;
+        let t88: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t87;
+        let t89: S = t58 + t88;
+        let t90: S = t80 + t89;
+        let t91: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t90;
+        let t92: S = t48 + t91;
+        let t93: S = t53 + t54;
+        [t86, t92, t93]
+    }
+    /// The declared outputs.
+    #[allow(unused_variables, clippy::all)]
+    pub fn outputs<S: ::mpc_runtime::Scalar>(
+        x: &[S; 3usize],
+        p: &[S; 0usize],
+    ) -> [S; 0usize] {
+        []
+    }
+    ///The step and its Jacobian's 6 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing), then the 10 non-constant entries of its Hessians in `(x, u)` (for the exact Hessian: state by state, packed lower triangles).
+    #[allow(unused_variables, clippy::all)]
+    pub fn linearize<S: ::mpc_runtime::Scalar>(
+        x: &[S; 3usize],
+        u: &[S; 2usize],
+        p: &[S; 0usize],
+    ) -> ([S; 3usize], [S; 16usize]) {
+        let t0: S = x[0usize];
+        let t1: S = x[1usize];
+        let t2: S = x[2usize];
+        let t3: S = u[0usize];
+        let t4: S = u[1usize];
+        let t5: S = ::mpc_runtime::Scalar::cos(t2);
+        let t6: S = t3 * t5;
+        let t7: S = ::mpc_runtime::Scalar::sin(t2);
+        let t8: S = t3 * t7;
+        let t14: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.025);
+        let t15: S = t2 + t14;
+        let t16: S = ::mpc_runtime::Scalar::cos(t15);
+        let t17: S = t3 * t16;
+        let t18: S = ::mpc_runtime::Scalar::sin(t15);
+        let t19: S = t3 * t18;
+        let t29: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.05);
+        let t30: S = t2 + t29;
+        let t31: S = ::mpc_runtime::Scalar::cos(t30);
+        let t32: S = t3 * t31;
+        let t33: S = ::mpc_runtime::Scalar::sin(t30);
+        let t34: S = t3 * t33;
+        let t35: S = t17 + t17;
+        let t37: S = t35 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t38: S = t6 + t37;
+        let t39: S = t32 + t38;
+        let t41: S = t39 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333);
+        let t42: S = t0 + t41;
+        let t43: S = t19 + t19;
+        let t44: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t43;
+        let t45: S = t8 + t44;
+        let t46: S = t34 + t45;
+        let t47: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t46;
+        let t48: S = t1 + t47;
+        let t49: S = t4 + t4;
+        let t50: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t49;
+        let t51: S = t4 + t50;
+        let t52: S = t4 + t51;
+        let t53: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t52;
+        let t54: S = t2 + t53;
+        let t55: S = ::mpc_runtime::Scalar::cos(t54);
+        let t56: S = t3 * t55;
+        let t57: S = ::mpc_runtime::Scalar::sin(t54);
+        let t58: S = t3 * t57;
+        let t63: S = t14 + t54;
+        let t64: S = ::mpc_runtime::Scalar::cos(t63);
+        let t65: S = t3 * t64;
+        let t66: S = ::mpc_runtime::Scalar::sin(t63);
+        let t67: S = t3 * t66;
+        let t76: S = t29 + t54;
+        let t77: S = ::mpc_runtime::Scalar::cos(t76);
+        let t78: S = t3 * t77;
+        let t79: S = ::mpc_runtime::Scalar::sin(t76);
+        let t80: S = t3 * t79;
+        let t81: S = t65 + t65;
+        let t82: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t81;
+        let t83: S = t56 + t82;
+        let t84: S = t78 + t83;
+        let t85: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t84;
+        let t86: S = t42 + t85;
+        let t87: S = t67 + t67;
+        let t88: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t87;
+        let t89: S = t58 + t88;
+        let t90: S = t80 + t89;
+        let t91: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t90;
+        let t92: S = t48 + t91;
+        let t93: S = t53 + t54;
+        let t119: S = -t7;
+        let t120: S = t3 * t119;
+        let t122: S = -t18;
+        let t123: S = t3 * t122;
+        let t126: S = -t33;
+        let t127: S = t3 * t126;
+        let t128: S = t123 + t123;
+        let t129: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t128;
+        let t130: S = t120 + t129;
+        let t131: S = t127 + t130;
+        let t132: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t131;
+        let t133: S = -t57;
+        let t134: S = t3 * t133;
+        let t138: S = -t66;
+        let t139: S = t3 * t138;
+        let t146: S = -t79;
+        let t147: S = t3 * t146;
+        let t148: S = t139 + t139;
+        let t149: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t148;
+        let t150: S = t134 + t149;
+        let t151: S = t147 + t150;
+        let t152: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t151;
+        let t153: S = t132 + t152;
+        let t154: S = t41 + t85;
+        let t157: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t16;
+        let t161: S = t16 + t16;
+        let t162: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t161;
+        let t163: S = t5 + t162;
+        let t164: S = t31 + t163;
+        let t165: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t164;
+        let t166: S = t18 + t18;
+        let t167: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t166;
+        let t168: S = t7 + t167;
+        let t169: S = t33 + t168;
+        let t170: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t169;
+        let t183: S = t64 + t64;
+        let t184: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t183;
+        let t185: S = t55 + t184;
+        let t186: S = t77 + t185;
+        let t187: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t186;
+        let t188: S = t165 + t187;
+        let t189: S = t66 + t66;
+        let t190: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t189;
+        let t191: S = t57 + t190;
+        let t192: S = t79 + t191;
+        let t193: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t192;
+        let t194: S = t170 + t193;
+        let t195: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t122;
+        let t196: S = t3 * t195;
+        let t197: S = t3 * t157;
+        let t202: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t126;
+        let t203: S = t3 * t202;
+        let t204: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t31;
+        let t205: S = t3 * t204;
+        let t206: S = t196 + t196;
+        let t207: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t206;
+        let t208: S = t203 + t207;
+        let t209: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t208;
+        let t210: S = t197 + t197;
+        let t211: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t210;
+        let t212: S = t205 + t211;
+        let t213: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t212;
+        let t216: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t133;
+        let t217: S = t3 * t216;
+        let t218: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t55;
+        let t219: S = t3 * t218;
+        let t225: S = t138 * <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001);
+        let t226: S = t3 * t225;
+        let t227: S = t64 * <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001);
+        let t228: S = t3 * t227;
+        let t238: S = t146 * <S as ::mpc_runtime::Scalar>::constant(0.1);
+        let t239: S = t3 * t238;
+        let t240: S = t77 * <S as ::mpc_runtime::Scalar>::constant(0.1);
+        let t241: S = t3 * t240;
+        let t242: S = t226 + t226;
+        let t243: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t242;
+        let t244: S = t217 + t243;
+        let t245: S = t239 + t244;
+        let t246: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t245;
+        let t247: S = t209 + t246;
+        let t248: S = t228 + t228;
+        let t249: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t248;
+        let t250: S = t219 + t249;
+        let t251: S = t241 + t250;
+        let t252: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t251;
+        let t253: S = t213 + t252;
+        let t278: S = -t5;
+        let t279: S = t3 * t278;
+        let t281: S = -t16;
+        let t282: S = t3 * t281;
+        let t285: S = -t31;
+        let t286: S = t3 * t285;
+        let t287: S = t282 + t282;
+        let t288: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t287;
+        let t289: S = t279 + t288;
+        let t290: S = t286 + t289;
+        let t291: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t290;
+        let t292: S = -t55;
+        let t293: S = t3 * t292;
+        let t296: S = -t64;
+        let t297: S = t3 * t296;
+        let t302: S = -t77;
+        let t303: S = t3 * t302;
+        let t304: S = t297 + t297;
+        let t305: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t304;
+        let t306: S = t293 + t305;
+        let t307: S = t303 + t306;
+        let t308: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t307;
+        let t309: S = t291 + t308;
+        let t312: S = t122 - t18;
+        let t313: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t312;
+        let t314: S = t313 - t7;
+        let t315: S = t314 - t33;
+        let t316: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t315;
+        let t323: S = t138 - t66;
+        let t324: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t323;
+        let t325: S = t324 - t57;
+        let t326: S = t325 - t79;
+        let t327: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t326;
+        let t328: S = t316 + t327;
+        let t329: S = -t157;
+        let t333: S = -t204;
+        let t339: S = -t218;
+        let t343: S = -t227;
+        let t349: S = -t240;
+        let t357: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t195;
+        let t361: S = t195 + t195;
+        let t362: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t361;
+        let t363: S = t202 + t362;
+        let t364: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t363;
+        let t365: S = t157 + t157;
+        let t366: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t365;
+        let t367: S = t204 + t366;
+        let t368: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t367;
+        let t381: S = t225 + t225;
+        let t382: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t381;
+        let t383: S = t216 + t382;
+        let t384: S = t238 + t383;
+        let t385: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t384;
+        let t386: S = t364 + t385;
+        let t387: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t281;
+        let t388: S = t3 * t387;
+        let t391: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t285;
+        let t392: S = t3 * t391;
+        let t393: S = t388 + t388;
+        let t394: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t393;
+        let t395: S = t392 + t394;
+        let t396: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t395;
+        let t397: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t292;
+        let t398: S = t3 * t397;
+        let t401: S = <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001) * t296;
+        let t402: S = t3 * t401;
+        let t407: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t302;
+        let t408: S = t3 * t407;
+        let t409: S = t402 + t402;
+        let t410: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t409;
+        let t411: S = t398 + t410;
+        let t412: S = t408 + t411;
+        let t413: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t412;
+        let t414: S = t396 + t413;
+        let t415: S = t227 + t227;
+        let t416: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t415;
+        let t417: S = t218 + t416;
+        let t418: S = t240 + t417;
+        let t419: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t418;
+        let t420: S = t368 + t419;
+        let t421: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t329;
+        let t422: S = t3 * t421;
+        let t423: S = t3 * t357;
+        let t428: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t333;
+        let t429: S = t3 * t428;
+        let t430: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t202;
+        let t431: S = t3 * t430;
+        let t432: S = t422 + t422;
+        let t433: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t432;
+        let t434: S = t429 + t433;
+        let t435: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t434;
+        let t436: S = t423 + t423;
+        let t437: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t436;
+        let t438: S = t431 + t437;
+        let t439: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t438;
+        let t440: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t339;
+        let t441: S = t3 * t440;
+        let t442: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t216;
+        let t443: S = t3 * t442;
+        let t448: S = <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001) * t343;
+        let t449: S = t3 * t448;
+        let t450: S = <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001) * t225;
+        let t451: S = t3 * t450;
+        let t460: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t349;
+        let t461: S = t3 * t460;
+        let t462: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t238;
+        let t463: S = t3 * t462;
+        let t464: S = t449 + t449;
+        let t465: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t464;
+        let t466: S = t441 + t465;
+        let t467: S = t461 + t466;
+        let t468: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t467;
+        let t469: S = t435 + t468;
+        let t470: S = t451 + t451;
+        let t471: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t470;
+        let t472: S = t443 + t471;
+        let t473: S = t463 + t472;
+        let t474: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t473;
+        let t475: S = t439 + t474;
+        (
+            [t86, t92, t93],
+            [
+                t153,
+                t154,
+                t188,
+                t247,
+                t194,
+                t253,
+                t309,
+                t328,
+                t414,
+                t386,
+                t469,
+                t153,
+                t188,
+                t247,
+                t420,
+                t475,
+            ],
+        )
+    }
+    ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+    #[allow(unused_variables, clippy::all)]
+    pub fn observe<S: ::mpc_runtime::Scalar>(
+        x: &[S; 3usize],
+        p: &[S; 0usize],
+    ) -> ([S; 2usize], [S; 0usize]) {
+        let t0: S = x[0usize];
+        let t1: S = x[1usize];
+        ([t0, t1], [])
+    }
+    /// The observed quantities alone (what the objective needs).
+    #[allow(unused_variables, clippy::all)]
+    pub fn observed<S: ::mpc_runtime::Scalar>(
+        x: &[S; 3usize],
+        p: &[S; 0usize],
+    ) -> [S; 2usize] {
+        let t0: S = x[0usize];
+        let t1: S = x[1usize];
+        [t0, t1]
+    }
+}
+impl<T> ::mpc_runtime::mpc::Model for ObstacleUnicycleExact<T> {
+    const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+        name: "ObstacleUnicycleExact",
+        states: &["x", "y", "theta"],
+        inputs: &["v", "w"],
+        params: &[],
+        outputs: &[],
+        prediction: 15usize,
+        control: 3usize,
+        reference: &[
+            ::mpc_runtime::mpc::Quantity::State(0usize),
+            ::mpc_runtime::mpc::Quantity::State(1usize),
+        ],
+        track: &[
+            (::mpc_runtime::mpc::Quantity::State(0usize), 5f64),
+            (::mpc_runtime::mpc::Quantity::State(1usize), 5f64),
+        ],
+        terminal: &[],
+        input_weight: &[0.1f64, 0.1f64],
+        input_rate_weight: &[0.05f64, 0.05f64],
+        bounds: &[
+            ::mpc_runtime::mpc::Bound {
+                quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
+                upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
+                soft: None,
+            },
+            ::mpc_runtime::mpc::Bound {
+                quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
+                lower: ::mpc_runtime::mpc::Limit::Constant(-1.5f64),
+                upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
+                soft: None,
+            },
+        ],
+        penalties: &[Some(0usize)],
+        arrays: &[("obstacles", 4usize, &["ox", "oy", "radius"])],
+        mode: ::mpc_runtime::mpc::Mode::Sqp {
+            max_iter: 200usize,
+            tol: 0.000000001f64,
+        },
+    };
+    fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
+        let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+        let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+        next.copy_from_slice(&ObstacleUnicycleExact::step(&x, &u, &p));
+    }
+    fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+        y.copy_from_slice(&ObstacleUnicycleExact::outputs(&x, &p));
+    }
+    #[allow(unused_variables)]
+    fn penalty<S: ::mpc_runtime::Scalar>(j: usize, x: &[S], p: &[S], entry: &[S]) -> S {
+        let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+        match j {
+            0usize => {
+                ObstacleUnicycleExact::penalty0(
+                        &x,
+                        &p,
+                        &::core::array::from_fn::<S, 3usize, _>(|i| entry[i]),
+                    )
+                    .0
+            }
+            _ => panic!("penalty {j} of {}", 1usize),
+        }
+    }
+}
+impl ObstacleUnicycleExact {
+    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+    /// derivatives, condensing) and one prediction, counted in the macro; an SQP
+    /// iteration repeats it.
+    pub const GENERATED_OPERATIONS: usize = 19401usize;
+    /// Whether the condensing code is unrolled over the stages (else a loop).
+    pub const UNROLLED: bool = false;
+}
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+for ObstacleUnicycleExact<T> {
+    fn default() -> Self {
+        let mut c = Self {
+            qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
+            solver: ::core::default::Default::default(),
+            moves: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize],
+            ubar: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 16usize]; 15usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+            pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 3usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
+            curv: [[<T as ::mpc_runtime::Real>::ZERO; 21usize]; 3usize],
+            z: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
+            y_bounds: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
+            y_rows: [<T as ::mpc_runtime::Real>::ZERO; 0usize],
+        };
+        c.init();
+        c
+    }
+}
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
+    #[allow(clippy::all)]
+    fn init(&mut self) {}
+    /// Forgets the previous solution: the next solve starts cold, from zero moves.
+    pub fn reset(&mut self) {
+        self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize];
+        self.solver.reset();
+    }
+    /// The moves of the last successful solve (the next solve's nominal moves, shifted).
+    pub fn moves(&self) -> [ObstacleUnicycleExactInput<T>; 3usize] {
+        self.moves.map(ObstacleUnicycleExactInput::from_array)
+    }
+    /// Sets the moves the next solve starts from (shifted by one stage first).
+    pub fn set_moves(&mut self, moves: &[ObstacleUnicycleExactInput<T>; 3usize]) {
+        self.moves = moves.map(|m| m.to_array());
+    }
+    /// The QP of the last linearisation (the tests compare it with the witness's).
+    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize> {
+        &self.qp
+    }
+    /// `Err` for a non-finite argument.
+    fn check(
+        state: &ObstacleUnicycleExactState<T>,
+        reference: &ObstacleUnicycleExactReference<T>,
+        params: &ObstacleUnicycleExactParams<T>,
+    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+        use ::mpc_runtime::mpc::{Argument, SolveError};
+        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        if !finite(&state.to_array()) {
+            return Err(SolveError::NonFinite(Argument::State));
+        }
+        if !reference.track.iter().all(|r| finite(r))
+            || !finite(&reference.input.to_array())
+        {
+            return Err(SolveError::NonFinite(Argument::Reference));
+        }
+        if !finite(&reference.previous_input.to_array()) {
+            return Err(SolveError::NonFinite(Argument::PreviousInput));
+        }
+        if !params.is_finite() {
+            return Err(SolveError::NonFinite(Argument::Params));
+        }
+        Ok(())
+    }
+    /// Simulates and linearises the model along the nominal moves `self.ubar`,
+    /// evaluates the penalties, condenses, and sets the QP's bounds.
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    fn linearize_at(
+        &mut self,
+        state: &ObstacleUnicycleExactState<T>,
+        reference: &ObstacleUnicycleExactReference<T>,
+        params: &ObstacleUnicycleExactParams<T>,
+    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        self.xbar[0] = state.to_array();
+        for k in 0..15usize {
+            let m = k.min(2usize);
+            let u: [T; 2usize] = ::core::array::from_fn(|i| self.ubar[m * 2usize + i]);
+            let (next, jac) = ObstacleUnicycleExact::linearize(&self.xbar[k], &u, &p);
+            self.jac[k] = jac;
+            let (obs, obs_jac) = ObstacleUnicycleExact::observe(&next, &p);
+            self.obs[k] = obs;
+            self.obs_jac[k] = obs_jac;
+            let mut h = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+            for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
+                let (_, grad, hess) = ObstacleUnicycleExact::penalty0(&next, &p, &e);
+                for i in 0..3usize {
+                    h[i] += hess[i];
+                }
+                for i in 0..2usize {
+                    g[i] += grad[i];
+                }
+            }
+            self.pen0_h[k] = h;
+            self.pen0_g[k] = g;
+            self.xbar[k + 1] = next;
+        }
+        let model_finite = self.xbar.iter().all(|r| finite(r))
+            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
+            && self.obs_jac.iter().all(|r| finite(r))
+            && self.pen0_h.iter().all(|r| finite(r))
+            && self.pen0_g.iter().all(|r| finite(r));
+        if !model_finite {
+            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+        }
+        {
+            let c6: T = uref[0usize];
+            let c7: T = uref[1usize];
+            let c8: T = uprev[0usize];
+            let c9: T = uprev[1usize];
+            let c13: T = c6 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
+            let c15: T = c8 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
+            let c16: T = c13 + c15;
+            let c17: T = c7 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
+            let c18: T = c9 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
+            let c19: T = c17 + c18;
+            self.gsum[0usize] = c16;
+            self.gsum[1usize] = c19;
+            self.gsum[2usize] = c13;
+            self.gsum[3usize] = c17;
+            self.gsum[4usize] = c13;
+            self.gsum[5usize] = c17;
+        }
+        self.hsum[0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.4);
+        self.hsum[1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        self.hsum[1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.4);
+        self.hsum[2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(-0.1);
+        self.hsum[2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        self.hsum[2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.4);
+        self.hsum[3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        self.hsum[3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(-0.1);
+        self.hsum[3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        self.hsum[3usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.4);
+        self.hsum[4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        self.hsum[4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        self.hsum[4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(-0.1);
+        self.hsum[4usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        self.hsum[4usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.30000000000000004,
+        );
+        self.hsum[5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        self.hsum[5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        self.hsum[5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        self.hsum[5usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(-0.1);
+        self.hsum[5usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        self.hsum[5usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.30000000000000004,
+        );
+        self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 3usize];
+        self.curv = [[<T as ::mpc_runtime::Real>::ZERO; 21usize]; 3usize];
+        for k in 0..14usize {
+            {
+                let c0: T = self.ubar[0usize];
+                let c1: T = self.ubar[1usize];
+                let c2: T = self.ubar[2usize];
+                let c3: T = self.ubar[3usize];
+                let c4: T = self.ubar[4usize];
+                let c5: T = self.ubar[5usize];
+                let c7: T = self.sens[0usize][0usize];
+                let c8: T = self.sens[0usize][1usize];
+                let c9: T = self.sens[0usize][2usize];
+                let c10: T = self.sens[0usize][3usize];
+                let c11: T = self.sens[0usize][4usize];
+                let c12: T = self.sens[0usize][5usize];
+                let c13: T = self.sens[1usize][0usize];
+                let c14: T = self.sens[1usize][1usize];
+                let c15: T = self.sens[1usize][2usize];
+                let c16: T = self.sens[1usize][3usize];
+                let c17: T = self.sens[1usize][4usize];
+                let c18: T = self.sens[1usize][5usize];
+                let c19: T = self.sens[2usize][0usize];
+                let c20: T = self.sens[2usize][1usize];
+                let c21: T = self.sens[2usize][2usize];
+                let c22: T = self.sens[2usize][3usize];
+                let c23: T = self.sens[2usize][4usize];
+                let c24: T = self.sens[2usize][5usize];
+                let c25: T = self.hsum[0usize][0usize];
+                let c26: T = self.hsum[1usize][0usize];
+                let c27: T = self.hsum[1usize][1usize];
+                let c28: T = self.hsum[2usize][0usize];
+                let c29: T = self.hsum[2usize][1usize];
+                let c30: T = self.hsum[2usize][2usize];
+                let c31: T = self.hsum[3usize][0usize];
+                let c32: T = self.hsum[3usize][1usize];
+                let c33: T = self.hsum[3usize][2usize];
+                let c34: T = self.hsum[3usize][3usize];
+                let c35: T = self.hsum[4usize][0usize];
+                let c36: T = self.hsum[4usize][1usize];
+                let c37: T = self.hsum[4usize][2usize];
+                let c38: T = self.hsum[4usize][3usize];
+                let c39: T = self.hsum[4usize][4usize];
+                let c40: T = self.hsum[5usize][0usize];
+                let c41: T = self.hsum[5usize][1usize];
+                let c42: T = self.hsum[5usize][2usize];
+                let c43: T = self.hsum[5usize][3usize];
+                let c44: T = self.hsum[5usize][4usize];
+                let c45: T = self.hsum[5usize][5usize];
+                let c46: T = self.gsum[0usize];
+                let c47: T = self.gsum[1usize];
+                let c48: T = self.gsum[2usize];
+                let c49: T = self.gsum[3usize];
+                let c50: T = self.gsum[4usize];
+                let c51: T = self.gsum[5usize];
+                let c52: T = self.curv[0usize][0usize];
+                let c53: T = self.curv[0usize][1usize];
+                let c54: T = self.curv[0usize][2usize];
+                let c55: T = self.curv[0usize][3usize];
+                let c56: T = self.curv[0usize][4usize];
+                let c57: T = self.curv[0usize][5usize];
+                let c58: T = self.curv[0usize][6usize];
+                let c59: T = self.curv[0usize][7usize];
+                let c60: T = self.curv[0usize][8usize];
+                let c61: T = self.curv[0usize][9usize];
+                let c62: T = self.curv[0usize][10usize];
+                let c63: T = self.curv[0usize][11usize];
+                let c64: T = self.curv[0usize][12usize];
+                let c65: T = self.curv[0usize][13usize];
+                let c66: T = self.curv[0usize][14usize];
+                let c67: T = self.curv[0usize][15usize];
+                let c68: T = self.curv[0usize][16usize];
+                let c69: T = self.curv[0usize][17usize];
+                let c70: T = self.curv[0usize][18usize];
+                let c71: T = self.curv[0usize][19usize];
+                let c72: T = self.curv[0usize][20usize];
+                let c73: T = self.curv[1usize][0usize];
+                let c74: T = self.curv[1usize][1usize];
+                let c75: T = self.curv[1usize][2usize];
+                let c76: T = self.curv[1usize][3usize];
+                let c77: T = self.curv[1usize][4usize];
+                let c78: T = self.curv[1usize][5usize];
+                let c79: T = self.curv[1usize][6usize];
+                let c80: T = self.curv[1usize][7usize];
+                let c81: T = self.curv[1usize][8usize];
+                let c82: T = self.curv[1usize][9usize];
+                let c83: T = self.curv[1usize][10usize];
+                let c84: T = self.curv[1usize][11usize];
+                let c85: T = self.curv[1usize][12usize];
+                let c86: T = self.curv[1usize][13usize];
+                let c87: T = self.curv[1usize][14usize];
+                let c88: T = self.curv[1usize][15usize];
+                let c89: T = self.curv[1usize][16usize];
+                let c90: T = self.curv[1usize][17usize];
+                let c91: T = self.curv[1usize][18usize];
+                let c92: T = self.curv[1usize][19usize];
+                let c93: T = self.curv[1usize][20usize];
+                let c94: T = self.curv[2usize][0usize];
+                let c95: T = self.curv[2usize][1usize];
+                let c96: T = self.curv[2usize][2usize];
+                let c97: T = self.curv[2usize][3usize];
+                let c98: T = self.curv[2usize][4usize];
+                let c99: T = self.curv[2usize][5usize];
+                let c100: T = self.curv[2usize][6usize];
+                let c101: T = self.curv[2usize][7usize];
+                let c102: T = self.curv[2usize][8usize];
+                let c103: T = self.curv[2usize][9usize];
+                let c104: T = self.curv[2usize][10usize];
+                let c105: T = self.curv[2usize][11usize];
+                let c106: T = self.curv[2usize][12usize];
+                let c107: T = self.curv[2usize][13usize];
+                let c108: T = self.curv[2usize][14usize];
+                let c109: T = self.curv[2usize][15usize];
+                let c110: T = self.curv[2usize][16usize];
+                let c111: T = self.curv[2usize][17usize];
+                let c112: T = self.curv[2usize][18usize];
+                let c113: T = self.curv[2usize][19usize];
+                let c114: T = self.curv[2usize][20usize];
+                let c115: T = if k.min(2usize) == 0usize {
+                    <T as ::mpc_runtime::Real>::ONE
+                } else {
+                    <T as ::mpc_runtime::Real>::ZERO
+                };
+                let c116: T = if k.min(2usize) == 1usize {
+                    <T as ::mpc_runtime::Real>::ONE
+                } else {
+                    <T as ::mpc_runtime::Real>::ZERO
+                };
+                let c117: T = if k.min(2usize) == 2usize {
+                    <T as ::mpc_runtime::Real>::ONE
+                } else {
+                    <T as ::mpc_runtime::Real>::ZERO
+                };
+                let c119: T = self.jac[k][0usize];
+                let c120: T = self.jac[k][1usize];
+                let c121: T = self.jac[k][2usize];
+                let c122: T = self.jac[k][3usize];
+                let c123: T = self.jac[k][4usize];
+                let c124: T = self.jac[k][5usize];
+                let c126: T = self.obs[k][0usize];
+                let c127: T = self.obs[k][1usize];
+                let c128: T = reference.track[k][0usize];
+                let c129: T = reference.track[k][1usize];
+                let c130: T = self.jac[k][6usize];
+                let c131: T = self.jac[k][7usize];
+                let c132: T = self.jac[k][8usize];
+                let c133: T = self.jac[k][9usize];
+                let c134: T = self.jac[k][10usize];
+                let c135: T = self.jac[k][11usize];
+                let c136: T = self.jac[k][12usize];
+                let c137: T = self.jac[k][13usize];
+                let c138: T = self.jac[k][14usize];
+                let c139: T = self.jac[k][15usize];
+                let c140: T = self.pen0_h[k][0usize];
+                let c141: T = self.pen0_h[k][1usize];
+                let c142: T = self.pen0_h[k][2usize];
+                let c143: T = self.pen0_g[k][0usize];
+                let c144: T = self.pen0_g[k][1usize];
+                let c145: T = c19 * c119;
+                let c146: T = c7 + c145;
+                let c147: T = c115 * c121;
+                let c148: T = c146 + c147;
+                let c149: T = c20 * c119;
+                let c150: T = c8 + c149;
+                let c151: T = c115 * c122;
+                let c152: T = c150 + c151;
+                let c153: T = c21 * c119;
+                let c154: T = c9 + c153;
+                let c155: T = c116 * c121;
+                let c156: T = c154 + c155;
+                let c157: T = c22 * c119;
+                let c158: T = c10 + c157;
+                let c159: T = c116 * c122;
+                let c160: T = c158 + c159;
+                let c161: T = c23 * c119;
+                let c162: T = c11 + c161;
+                let c163: T = c117 * c121;
+                let c164: T = c162 + c163;
+                let c165: T = c24 * c119;
+                let c166: T = c12 + c165;
+                let c167: T = c117 * c122;
+                let c168: T = c166 + c167;
+                let c169: T = c19 * c120;
+                let c170: T = c13 + c169;
+                let c171: T = c115 * c123;
+                let c172: T = c170 + c171;
+                let c173: T = c20 * c120;
+                let c174: T = c14 + c173;
+                let c175: T = c115 * c124;
+                let c176: T = c174 + c175;
+                let c177: T = c21 * c120;
+                let c178: T = c15 + c177;
+                let c179: T = c116 * c123;
+                let c180: T = c178 + c179;
+                let c181: T = c22 * c120;
+                let c182: T = c16 + c181;
+                let c183: T = c116 * c124;
+                let c184: T = c182 + c183;
+                let c185: T = c23 * c120;
+                let c186: T = c17 + c185;
+                let c187: T = c117 * c123;
+                let c188: T = c186 + c187;
+                let c189: T = c24 * c120;
+                let c190: T = c18 + c189;
+                let c191: T = c117 * c124;
+                let c192: T = c190 + c191;
+                let c193: T = c115 * <T as ::mpc_runtime::Scalar>::constant(0.1);
+                let c194: T = c20 + c193;
+                let c195: T = c116 * <T as ::mpc_runtime::Scalar>::constant(0.1);
+                let c196: T = c22 + c195;
+                let c197: T = c117 * <T as ::mpc_runtime::Scalar>::constant(0.1);
+                let c198: T = c24 + c197;
+                let c199: T = c0 * c148;
+                let c200: T = c126 - c199;
+                let c201: T = c1 * c152;
+                let c202: T = c200 - c201;
+                let c203: T = c2 * c156;
+                let c204: T = c202 - c203;
+                let c205: T = c3 * c160;
+                let c206: T = c204 - c205;
+                let c207: T = c4 * c164;
+                let c208: T = c206 - c207;
+                let c209: T = c5 * c168;
+                let c210: T = c208 - c209;
+                let c211: T = c0 * c172;
+                let c212: T = c127 - c211;
+                let c213: T = c1 * c176;
+                let c214: T = c212 - c213;
+                let c215: T = c2 * c180;
+                let c216: T = c214 - c215;
+                let c217: T = c3 * c184;
+                let c218: T = c216 - c217;
+                let c219: T = c4 * c188;
+                let c220: T = c218 - c219;
+                let c221: T = c5 * c192;
+                let c222: T = c220 - c221;
+                let c223: T = c210 - c128;
+                let c225: T = c148 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                let c226: T = c223 * c225;
+                let c227: T = c46 + c226;
+                let c228: T = c148 * c225;
+                let c229: T = c25 + c228;
+                let c230: T = c152 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                let c231: T = c223 * c230;
+                let c232: T = c47 + c231;
+                let c233: T = c148 * c230;
+                let c234: T = c26 + c233;
+                let c235: T = c152 * c230;
+                let c236: T = c27 + c235;
+                let c237: T = c156 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                let c238: T = c223 * c237;
+                let c239: T = c48 + c238;
+                let c240: T = c148 * c237;
+                let c241: T = c28 + c240;
+                let c242: T = c152 * c237;
+                let c243: T = c29 + c242;
+                let c244: T = c156 * c237;
+                let c245: T = c30 + c244;
+                let c246: T = c160 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                let c247: T = c223 * c246;
+                let c248: T = c49 + c247;
+                let c249: T = c148 * c246;
+                let c250: T = c31 + c249;
+                let c251: T = c152 * c246;
+                let c252: T = c32 + c251;
+                let c253: T = c156 * c246;
+                let c254: T = c33 + c253;
+                let c255: T = c160 * c246;
+                let c256: T = c34 + c255;
+                let c257: T = c164 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                let c258: T = c223 * c257;
+                let c259: T = c50 + c258;
+                let c260: T = c148 * c257;
+                let c261: T = c35 + c260;
+                let c262: T = c152 * c257;
+                let c263: T = c36 + c262;
+                let c264: T = c156 * c257;
+                let c265: T = c37 + c264;
+                let c266: T = c160 * c257;
+                let c267: T = c38 + c266;
+                let c268: T = c164 * c257;
+                let c269: T = c39 + c268;
+                let c270: T = c168 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                let c271: T = c223 * c270;
+                let c272: T = c51 + c271;
+                let c273: T = c148 * c270;
+                let c274: T = c40 + c273;
+                let c275: T = c152 * c270;
+                let c276: T = c41 + c275;
+                let c277: T = c156 * c270;
+                let c278: T = c42 + c277;
+                let c279: T = c160 * c270;
+                let c280: T = c43 + c279;
+                let c281: T = c164 * c270;
+                let c282: T = c44 + c281;
+                let c283: T = c168 * c270;
+                let c284: T = c45 + c283;
+                let c285: T = c222 - c129;
+                let c286: T = c172 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                let c287: T = c285 * c286;
+                let c288: T = c227 + c287;
+                let c289: T = c172 * c286;
+                let c290: T = c229 + c289;
+                let c291: T = c176 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                let c292: T = c285 * c291;
+                let c293: T = c232 + c292;
+                let c294: T = c172 * c291;
+                let c295: T = c234 + c294;
+                let c296: T = c176 * c291;
+                let c297: T = c236 + c296;
+                let c298: T = c180 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                let c299: T = c285 * c298;
+                let c300: T = c239 + c299;
+                let c301: T = c172 * c298;
+                let c302: T = c241 + c301;
+                let c303: T = c176 * c298;
+                let c304: T = c243 + c303;
+                let c305: T = c180 * c298;
+                let c306: T = c245 + c305;
+                let c307: T = c184 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                let c308: T = c285 * c307;
+                let c309: T = c248 + c308;
+                let c310: T = c172 * c307;
+                let c311: T = c250 + c310;
+                let c312: T = c176 * c307;
+                let c313: T = c252 + c312;
+                let c314: T = c180 * c307;
+                let c315: T = c254 + c314;
+                let c316: T = c184 * c307;
+                let c317: T = c256 + c316;
+                let c318: T = c188 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                let c319: T = c285 * c318;
+                let c320: T = c259 + c319;
+                let c321: T = c172 * c318;
+                let c322: T = c261 + c321;
+                let c323: T = c176 * c318;
+                let c324: T = c263 + c323;
+                let c325: T = c180 * c318;
+                let c326: T = c265 + c325;
+                let c327: T = c184 * c318;
+                let c328: T = c267 + c327;
+                let c329: T = c188 * c318;
+                let c330: T = c269 + c329;
+                let c331: T = c192 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                let c332: T = c285 * c331;
+                let c333: T = c272 + c332;
+                let c334: T = c172 * c331;
+                let c335: T = c274 + c334;
+                let c336: T = c176 * c331;
+                let c337: T = c276 + c336;
+                let c338: T = c180 * c331;
+                let c339: T = c278 + c338;
+                let c340: T = c184 * c331;
+                let c341: T = c280 + c340;
+                let c342: T = c188 * c331;
+                let c343: T = c282 + c342;
+                let c344: T = c192 * c331;
+                let c345: T = c284 + c344;
+                let c346: T = c199 + c201;
+                let c347: T = c203 + c346;
+                let c348: T = c205 + c347;
+                let c349: T = c207 + c348;
+                let c350: T = c209 + c349;
+                let c351: T = c211 + c213;
+                let c352: T = c215 + c351;
+                let c353: T = c217 + c352;
+                let c354: T = c219 + c353;
+                let c355: T = c221 + c354;
+                let c356: T = c140 * c350;
+                let c357: T = c143 - c356;
+                let c358: T = c141 * c355;
+                let c359: T = c357 - c358;
+                let c360: T = c141 * c350;
+                let c361: T = c144 - c360;
+                let c362: T = c142 * c355;
+                let c363: T = c361 - c362;
+                let c364: T = c140 * c148;
+                let c365: T = c141 * c172;
+                let c366: T = c364 + c365;
+                let c367: T = c140 * c152;
+                let c368: T = c141 * c176;
+                let c369: T = c367 + c368;
+                let c370: T = c140 * c156;
+                let c371: T = c141 * c180;
+                let c372: T = c370 + c371;
+                let c373: T = c140 * c160;
+                let c374: T = c141 * c184;
+                let c375: T = c373 + c374;
+                let c376: T = c140 * c164;
+                let c377: T = c141 * c188;
+                let c378: T = c376 + c377;
+                let c379: T = c140 * c168;
+                let c380: T = c141 * c192;
+                let c381: T = c379 + c380;
+                let c382: T = c141 * c148;
+                let c383: T = c142 * c172;
+                let c384: T = c382 + c383;
+                let c385: T = c141 * c152;
+                let c386: T = c142 * c176;
+                let c387: T = c385 + c386;
+                let c388: T = c141 * c156;
+                let c389: T = c142 * c180;
+                let c390: T = c388 + c389;
+                let c391: T = c141 * c160;
+                let c392: T = c142 * c184;
+                let c393: T = c391 + c392;
+                let c394: T = c141 * c164;
+                let c395: T = c142 * c188;
+                let c396: T = c394 + c395;
+                let c397: T = c141 * c168;
+                let c398: T = c142 * c192;
+                let c399: T = c397 + c398;
+                let c400: T = c148 * c359;
+                let c401: T = c288 + c400;
+                let c402: T = c172 * c363;
+                let c403: T = c401 + c402;
+                let c404: T = c148 * c366;
+                let c405: T = c290 + c404;
+                let c406: T = c172 * c384;
+                let c407: T = c405 + c406;
+                let c408: T = c152 * c359;
+                let c409: T = c293 + c408;
+                let c410: T = c176 * c363;
+                let c411: T = c409 + c410;
+                let c412: T = c152 * c366;
+                let c413: T = c295 + c412;
+                let c414: T = c176 * c384;
+                let c415: T = c413 + c414;
+                let c416: T = c152 * c369;
+                let c417: T = c297 + c416;
+                let c418: T = c176 * c387;
+                let c419: T = c417 + c418;
+                let c420: T = c156 * c359;
+                let c421: T = c300 + c420;
+                let c422: T = c180 * c363;
+                let c423: T = c421 + c422;
+                let c424: T = c156 * c366;
+                let c425: T = c302 + c424;
+                let c426: T = c180 * c384;
+                let c427: T = c425 + c426;
+                let c428: T = c156 * c369;
+                let c429: T = c304 + c428;
+                let c430: T = c180 * c387;
+                let c431: T = c429 + c430;
+                let c432: T = c156 * c372;
+                let c433: T = c306 + c432;
+                let c434: T = c180 * c390;
+                let c435: T = c433 + c434;
+                let c436: T = c160 * c359;
+                let c437: T = c309 + c436;
+                let c438: T = c184 * c363;
+                let c439: T = c437 + c438;
+                let c440: T = c160 * c366;
+                let c441: T = c311 + c440;
+                let c442: T = c184 * c384;
+                let c443: T = c441 + c442;
+                let c444: T = c160 * c369;
+                let c445: T = c313 + c444;
+                let c446: T = c184 * c387;
+                let c447: T = c445 + c446;
+                let c448: T = c160 * c372;
+                let c449: T = c315 + c448;
+                let c450: T = c184 * c390;
+                let c451: T = c449 + c450;
+                let c452: T = c160 * c375;
+                let c453: T = c317 + c452;
+                let c454: T = c184 * c393;
+                let c455: T = c453 + c454;
+                let c456: T = c164 * c359;
+                let c457: T = c320 + c456;
+                let c458: T = c188 * c363;
+                let c459: T = c457 + c458;
+                let c460: T = c164 * c366;
+                let c461: T = c322 + c460;
+                let c462: T = c188 * c384;
+                let c463: T = c461 + c462;
+                let c464: T = c164 * c369;
+                let c465: T = c324 + c464;
+                let c466: T = c188 * c387;
+                let c467: T = c465 + c466;
+                let c468: T = c164 * c372;
+                let c469: T = c326 + c468;
+                let c470: T = c188 * c390;
+                let c471: T = c469 + c470;
+                let c472: T = c164 * c375;
+                let c473: T = c328 + c472;
+                let c474: T = c188 * c393;
+                let c475: T = c473 + c474;
+                let c476: T = c164 * c378;
+                let c477: T = c330 + c476;
+                let c478: T = c188 * c396;
+                let c479: T = c477 + c478;
+                let c480: T = c168 * c359;
+                let c481: T = c333 + c480;
+                let c482: T = c192 * c363;
+                let c483: T = c481 + c482;
+                let c484: T = c168 * c366;
+                let c485: T = c335 + c484;
+                let c486: T = c192 * c384;
+                let c487: T = c485 + c486;
+                let c488: T = c168 * c369;
+                let c489: T = c337 + c488;
+                let c490: T = c192 * c387;
+                let c491: T = c489 + c490;
+                let c492: T = c168 * c372;
+                let c493: T = c339 + c492;
+                let c494: T = c192 * c390;
+                let c495: T = c493 + c494;
+                let c496: T = c168 * c375;
+                let c497: T = c341 + c496;
+                let c498: T = c192 * c393;
+                let c499: T = c497 + c498;
+                let c500: T = c168 * c378;
+                let c501: T = c343 + c500;
+                let c502: T = c192 * c396;
+                let c503: T = c501 + c502;
+                let c504: T = c168 * c381;
+                let c505: T = c345 + c504;
+                let c506: T = c192 * c399;
+                let c507: T = c505 + c506;
+                let c508: T = c19 * c130;
+                let c509: T = c115 * c131;
+                let c510: T = c508 + c509;
+                let c511: T = c20 * c130;
+                let c512: T = c115 * c132;
+                let c513: T = c511 + c512;
+                let c514: T = c21 * c130;
+                let c515: T = c116 * c131;
+                let c516: T = c514 + c515;
+                let c517: T = c22 * c130;
+                let c518: T = c116 * c132;
+                let c519: T = c517 + c518;
+                let c520: T = c23 * c130;
+                let c521: T = c117 * c131;
+                let c522: T = c520 + c521;
+                let c523: T = c24 * c130;
+                let c524: T = c117 * c132;
+                let c525: T = c523 + c524;
+                let c526: T = c19 * c131;
+                let c527: T = c20 * c131;
+                let c528: T = c115 * c133;
+                let c529: T = c527 + c528;
+                let c530: T = c21 * c131;
+                let c531: T = c22 * c131;
+                let c532: T = c116 * c133;
+                let c533: T = c531 + c532;
+                let c534: T = c23 * c131;
+                let c536: T = c117 * c133;
+                let c538: T = c19 * c132;
+                let c539: T = c528 + c538;
+                let c540: T = c20 * c132;
+                let c541: T = c115 * c134;
+                let c542: T = c540 + c541;
+                let c543: T = c21 * c132;
+                let c544: T = c532 + c543;
+                let c545: T = c22 * c132;
+                let c546: T = c116 * c134;
+                let c547: T = c545 + c546;
+                let c548: T = c23 * c132;
+                let c549: T = c536 + c548;
+                let c550: T = c24 * c132;
+                let c551: T = c117 * c134;
+                let c552: T = c550 + c551;
+                let c553: T = c94 * c119;
+                let c554: T = c52 + c553;
+                let c555: T = c19 * c510;
+                let c556: T = c554 + c555;
+                let c557: T = c115 * c526;
+                let c558: T = c556 + c557;
+                let c559: T = c95 * c119;
+                let c560: T = c53 + c559;
+                let c561: T = c20 * c510;
+                let c562: T = c560 + c561;
+                let c563: T = c115 * c539;
+                let c564: T = c562 + c563;
+                let c565: T = c96 * c119;
+                let c566: T = c54 + c565;
+                let c567: T = c20 * c513;
+                let c568: T = c566 + c567;
+                let c569: T = c115 * c542;
+                let c570: T = c568 + c569;
+                let c571: T = c97 * c119;
+                let c572: T = c55 + c571;
+                let c573: T = c21 * c510;
+                let c574: T = c572 + c573;
+                let c575: T = c116 * c526;
+                let c576: T = c574 + c575;
+                let c577: T = c98 * c119;
+                let c578: T = c56 + c577;
+                let c579: T = c21 * c513;
+                let c580: T = c578 + c579;
+                let c581: T = c116 * c529;
+                let c582: T = c580 + c581;
+                let c583: T = c99 * c119;
+                let c584: T = c57 + c583;
+                let c585: T = c21 * c516;
+                let c586: T = c584 + c585;
+                let c587: T = c116 * c530;
+                let c588: T = c586 + c587;
+                let c589: T = c100 * c119;
+                let c590: T = c58 + c589;
+                let c591: T = c22 * c510;
+                let c592: T = c590 + c591;
+                let c593: T = c116 * c539;
+                let c594: T = c592 + c593;
+                let c595: T = c101 * c119;
+                let c596: T = c59 + c595;
+                let c597: T = c22 * c513;
+                let c598: T = c596 + c597;
+                let c599: T = c116 * c542;
+                let c600: T = c598 + c599;
+                let c601: T = c102 * c119;
+                let c602: T = c60 + c601;
+                let c603: T = c22 * c516;
+                let c604: T = c602 + c603;
+                let c605: T = c116 * c544;
+                let c606: T = c604 + c605;
+                let c607: T = c103 * c119;
+                let c608: T = c61 + c607;
+                let c609: T = c22 * c519;
+                let c610: T = c608 + c609;
+                let c611: T = c116 * c547;
+                let c612: T = c610 + c611;
+                let c613: T = c104 * c119;
+                let c614: T = c62 + c613;
+                let c615: T = c23 * c510;
+                let c616: T = c614 + c615;
+                let c617: T = c117 * c526;
+                let c618: T = c616 + c617;
+                let c619: T = c105 * c119;
+                let c620: T = c63 + c619;
+                let c621: T = c23 * c513;
+                let c622: T = c620 + c621;
+                let c623: T = c117 * c529;
+                let c624: T = c622 + c623;
+                let c625: T = c106 * c119;
+                let c626: T = c64 + c625;
+                let c627: T = c23 * c516;
+                let c628: T = c626 + c627;
+                let c629: T = c117 * c530;
+                let c630: T = c628 + c629;
+                let c631: T = c107 * c119;
+                let c632: T = c65 + c631;
+                let c633: T = c23 * c519;
+                let c634: T = c632 + c633;
+                let c635: T = c117 * c533;
+                let c636: T = c634 + c635;
+                let c637: T = c108 * c119;
+                let c638: T = c66 + c637;
+                let c639: T = c23 * c522;
+                let c640: T = c638 + c639;
+                let c641: T = c117 * c534;
+                let c642: T = c640 + c641;
+                let c643: T = c109 * c119;
+                let c644: T = c67 + c643;
+                let c645: T = c24 * c510;
+                let c646: T = c644 + c645;
+                let c647: T = c117 * c539;
+                let c648: T = c646 + c647;
+                let c649: T = c110 * c119;
+                let c650: T = c68 + c649;
+                let c651: T = c24 * c513;
+                let c652: T = c650 + c651;
+                let c653: T = c117 * c542;
+                let c654: T = c652 + c653;
+                let c655: T = c111 * c119;
+                let c656: T = c69 + c655;
+                let c657: T = c24 * c516;
+                let c658: T = c656 + c657;
+                let c659: T = c117 * c544;
+                let c660: T = c658 + c659;
+                let c661: T = c112 * c119;
+                let c662: T = c70 + c661;
+                let c663: T = c24 * c519;
+                let c664: T = c662 + c663;
+                let c665: T = c117 * c547;
+                let c666: T = c664 + c665;
+                let c667: T = c113 * c119;
+                let c668: T = c71 + c667;
+                let c669: T = c24 * c522;
+                let c670: T = c668 + c669;
+                let c671: T = c117 * c549;
+                let c672: T = c670 + c671;
+                let c673: T = c114 * c119;
+                let c674: T = c72 + c673;
+                let c675: T = c24 * c525;
+                let c676: T = c674 + c675;
+                let c677: T = c117 * c552;
+                let c678: T = c676 + c677;
+                let c679: T = c19 * c135;
+                let c680: T = c115 * c136;
+                let c681: T = c679 + c680;
+                let c682: T = c20 * c135;
+                let c683: T = c115 * c137;
+                let c684: T = c682 + c683;
+                let c685: T = c21 * c135;
+                let c686: T = c116 * c136;
+                let c687: T = c685 + c686;
+                let c688: T = c22 * c135;
+                let c689: T = c116 * c137;
+                let c690: T = c688 + c689;
+                let c691: T = c23 * c135;
+                let c692: T = c117 * c136;
+                let c693: T = c691 + c692;
+                let c694: T = c24 * c135;
+                let c695: T = c117 * c137;
+                let c696: T = c694 + c695;
+                let c697: T = c19 * c136;
+                let c698: T = c20 * c136;
+                let c699: T = c115 * c138;
+                let c700: T = c698 + c699;
+                let c701: T = c21 * c136;
+                let c702: T = c22 * c136;
+                let c703: T = c116 * c138;
+                let c704: T = c702 + c703;
+                let c705: T = c23 * c136;
+                let c707: T = c117 * c138;
+                let c709: T = c19 * c137;
+                let c710: T = c699 + c709;
+                let c711: T = c20 * c137;
+                let c712: T = c115 * c139;
+                let c713: T = c711 + c712;
+                let c714: T = c21 * c137;
+                let c715: T = c703 + c714;
+                let c716: T = c22 * c137;
+                let c717: T = c116 * c139;
+                let c718: T = c716 + c717;
+                let c719: T = c23 * c137;
+                let c720: T = c707 + c719;
+                let c721: T = c24 * c137;
+                let c722: T = c117 * c139;
+                let c723: T = c721 + c722;
+                let c724: T = c94 * c120;
+                let c725: T = c73 + c724;
+                let c726: T = c19 * c681;
+                let c727: T = c725 + c726;
+                let c728: T = c115 * c697;
+                let c729: T = c727 + c728;
+                let c730: T = c95 * c120;
+                let c731: T = c74 + c730;
+                let c732: T = c20 * c681;
+                let c733: T = c731 + c732;
+                let c734: T = c115 * c710;
+                let c735: T = c733 + c734;
+                let c736: T = c96 * c120;
+                let c737: T = c75 + c736;
+                let c738: T = c20 * c684;
+                let c739: T = c737 + c738;
+                let c740: T = c115 * c713;
+                let c741: T = c739 + c740;
+                let c742: T = c97 * c120;
+                let c743: T = c76 + c742;
+                let c744: T = c21 * c681;
+                let c745: T = c743 + c744;
+                let c746: T = c116 * c697;
+                let c747: T = c745 + c746;
+                let c748: T = c98 * c120;
+                let c749: T = c77 + c748;
+                let c750: T = c21 * c684;
+                let c751: T = c749 + c750;
+                let c752: T = c116 * c700;
+                let c753: T = c751 + c752;
+                let c754: T = c99 * c120;
+                let c755: T = c78 + c754;
+                let c756: T = c21 * c687;
+                let c757: T = c755 + c756;
+                let c758: T = c116 * c701;
+                let c759: T = c757 + c758;
+                let c760: T = c100 * c120;
+                let c761: T = c79 + c760;
+                let c762: T = c22 * c681;
+                let c763: T = c761 + c762;
+                let c764: T = c116 * c710;
+                let c765: T = c763 + c764;
+                let c766: T = c101 * c120;
+                let c767: T = c80 + c766;
+                let c768: T = c22 * c684;
+                let c769: T = c767 + c768;
+                let c770: T = c116 * c713;
+                let c771: T = c769 + c770;
+                let c772: T = c102 * c120;
+                let c773: T = c81 + c772;
+                let c774: T = c22 * c687;
+                let c775: T = c773 + c774;
+                let c776: T = c116 * c715;
+                let c777: T = c775 + c776;
+                let c778: T = c103 * c120;
+                let c779: T = c82 + c778;
+                let c780: T = c22 * c690;
+                let c781: T = c779 + c780;
+                let c782: T = c116 * c718;
+                let c783: T = c781 + c782;
+                let c784: T = c104 * c120;
+                let c785: T = c83 + c784;
+                let c786: T = c23 * c681;
+                let c787: T = c785 + c786;
+                let c788: T = c117 * c697;
+                let c789: T = c787 + c788;
+                let c790: T = c105 * c120;
+                let c791: T = c84 + c790;
+                let c792: T = c23 * c684;
+                let c793: T = c791 + c792;
+                let c794: T = c117 * c700;
+                let c795: T = c793 + c794;
+                let c796: T = c106 * c120;
+                let c797: T = c85 + c796;
+                let c798: T = c23 * c687;
+                let c799: T = c797 + c798;
+                let c800: T = c117 * c701;
+                let c801: T = c799 + c800;
+                let c802: T = c107 * c120;
+                let c803: T = c86 + c802;
+                let c804: T = c23 * c690;
+                let c805: T = c803 + c804;
+                let c806: T = c117 * c704;
+                let c807: T = c805 + c806;
+                let c808: T = c108 * c120;
+                let c809: T = c87 + c808;
+                let c810: T = c23 * c693;
+                let c811: T = c809 + c810;
+                let c812: T = c117 * c705;
+                let c813: T = c811 + c812;
+                let c814: T = c109 * c120;
+                let c815: T = c88 + c814;
+                let c816: T = c24 * c681;
+                let c817: T = c815 + c816;
+                let c818: T = c117 * c710;
+                let c819: T = c817 + c818;
+                let c820: T = c110 * c120;
+                let c821: T = c89 + c820;
+                let c822: T = c24 * c684;
+                let c823: T = c821 + c822;
+                let c824: T = c117 * c713;
+                let c825: T = c823 + c824;
+                let c826: T = c111 * c120;
+                let c827: T = c90 + c826;
+                let c828: T = c24 * c687;
+                let c829: T = c827 + c828;
+                let c830: T = c117 * c715;
+                let c831: T = c829 + c830;
+                let c832: T = c112 * c120;
+                let c833: T = c91 + c832;
+                let c834: T = c24 * c690;
+                let c835: T = c833 + c834;
+                let c836: T = c117 * c718;
+                let c837: T = c835 + c836;
+                let c838: T = c113 * c120;
+                let c839: T = c92 + c838;
+                let c840: T = c24 * c693;
+                let c841: T = c839 + c840;
+                let c842: T = c117 * c720;
+                let c843: T = c841 + c842;
+                let c844: T = c114 * c120;
+                let c845: T = c93 + c844;
+                let c846: T = c24 * c696;
+                let c847: T = c845 + c846;
+                let c848: T = c117 * c723;
+                let c849: T = c847 + c848;
+                let c850: T = c126 - c128;
+                let c851: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c850;
+                let c852: T = c127 - c129;
+                let c853: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c852;
+                let c854: T = c143 + c851;
+                let c855: T = c144 + c853;
+                let c856: T = c558 * c854;
+                let c857: T = c729 * c855;
+                let c858: T = c856 + c857;
+                let c859: T = c564 * c854;
+                let c860: T = c735 * c855;
+                let c861: T = c859 + c860;
+                let c862: T = c570 * c854;
+                let c863: T = c741 * c855;
+                let c864: T = c862 + c863;
+                let c865: T = c576 * c854;
+                let c866: T = c747 * c855;
+                let c867: T = c865 + c866;
+                let c868: T = c582 * c854;
+                let c869: T = c753 * c855;
+                let c870: T = c868 + c869;
+                let c871: T = c588 * c854;
+                let c872: T = c759 * c855;
+                let c873: T = c871 + c872;
+                let c874: T = c594 * c854;
+                let c875: T = c765 * c855;
+                let c876: T = c874 + c875;
+                let c877: T = c600 * c854;
+                let c878: T = c771 * c855;
+                let c879: T = c877 + c878;
+                let c880: T = c606 * c854;
+                let c881: T = c777 * c855;
+                let c882: T = c880 + c881;
+                let c883: T = c612 * c854;
+                let c884: T = c783 * c855;
+                let c885: T = c883 + c884;
+                let c886: T = c618 * c854;
+                let c887: T = c789 * c855;
+                let c888: T = c886 + c887;
+                let c889: T = c624 * c854;
+                let c890: T = c795 * c855;
+                let c891: T = c889 + c890;
+                let c892: T = c630 * c854;
+                let c893: T = c801 * c855;
+                let c894: T = c892 + c893;
+                let c895: T = c636 * c854;
+                let c896: T = c807 * c855;
+                let c897: T = c895 + c896;
+                let c898: T = c642 * c854;
+                let c899: T = c813 * c855;
+                let c900: T = c898 + c899;
+                let c901: T = c648 * c854;
+                let c902: T = c819 * c855;
+                let c903: T = c901 + c902;
+                let c904: T = c654 * c854;
+                let c905: T = c825 * c855;
+                let c906: T = c904 + c905;
+                let c907: T = c660 * c854;
+                let c908: T = c831 * c855;
+                let c909: T = c907 + c908;
+                let c910: T = c666 * c854;
+                let c911: T = c837 * c855;
+                let c912: T = c910 + c911;
+                let c913: T = c672 * c854;
+                let c914: T = c843 * c855;
+                let c915: T = c913 + c914;
+                let c916: T = c678 * c854;
+                let c917: T = c849 * c855;
+                let c918: T = c916 + c917;
+                let c919: T = c407 + c858;
+                let c920: T = c0 * c858;
+                let c921: T = c403 - c920;
+                let c922: T = c1 * c861;
+                let c923: T = c921 - c922;
+                let c924: T = c2 * c867;
+                let c925: T = c923 - c924;
+                let c926: T = c3 * c876;
+                let c927: T = c925 - c926;
+                let c928: T = c4 * c888;
+                let c929: T = c927 - c928;
+                let c930: T = c5 * c903;
+                let c931: T = c929 - c930;
+                let c932: T = c415 + c861;
+                let c933: T = c419 + c864;
+                let c934: T = c0 * c861;
+                let c935: T = c411 - c934;
+                let c936: T = c1 * c864;
+                let c937: T = c935 - c936;
+                let c938: T = c2 * c870;
+                let c939: T = c937 - c938;
+                let c940: T = c3 * c879;
+                let c941: T = c939 - c940;
+                let c942: T = c4 * c891;
+                let c943: T = c941 - c942;
+                let c944: T = c5 * c906;
+                let c945: T = c943 - c944;
+                let c946: T = c427 + c867;
+                let c947: T = c431 + c870;
+                let c948: T = c435 + c873;
+                let c949: T = c0 * c867;
+                let c950: T = c423 - c949;
+                let c951: T = c1 * c870;
+                let c952: T = c950 - c951;
+                let c953: T = c2 * c873;
+                let c954: T = c952 - c953;
+                let c955: T = c3 * c882;
+                let c956: T = c954 - c955;
+                let c957: T = c4 * c894;
+                let c958: T = c956 - c957;
+                let c959: T = c5 * c909;
+                let c960: T = c958 - c959;
+                let c961: T = c443 + c876;
+                let c962: T = c447 + c879;
+                let c963: T = c451 + c882;
+                let c964: T = c455 + c885;
+                let c965: T = c0 * c876;
+                let c966: T = c439 - c965;
+                let c967: T = c1 * c879;
+                let c968: T = c966 - c967;
+                let c969: T = c2 * c882;
+                let c970: T = c968 - c969;
+                let c971: T = c3 * c885;
+                let c972: T = c970 - c971;
+                let c973: T = c4 * c897;
+                let c974: T = c972 - c973;
+                let c975: T = c5 * c912;
+                let c976: T = c974 - c975;
+                let c977: T = c463 + c888;
+                let c978: T = c467 + c891;
+                let c979: T = c471 + c894;
+                let c980: T = c475 + c897;
+                let c981: T = c479 + c900;
+                let c982: T = c0 * c888;
+                let c983: T = c459 - c982;
+                let c984: T = c1 * c891;
+                let c985: T = c983 - c984;
+                let c986: T = c2 * c894;
+                let c987: T = c985 - c986;
+                let c988: T = c3 * c897;
+                let c989: T = c987 - c988;
+                let c990: T = c4 * c900;
+                let c991: T = c989 - c990;
+                let c992: T = c5 * c915;
+                let c993: T = c991 - c992;
+                let c994: T = c487 + c903;
+                let c995: T = c491 + c906;
+                let c996: T = c495 + c909;
+                let c997: T = c499 + c912;
+                let c998: T = c503 + c915;
+                let c999: T = c507 + c918;
+                let c1000: T = c0 * c903;
+                let c1001: T = c483 - c1000;
+                let c1002: T = c1 * c906;
+                let c1003: T = c1001 - c1002;
+                let c1004: T = c2 * c909;
+                let c1005: T = c1003 - c1004;
+                let c1006: T = c3 * c912;
+                let c1007: T = c1005 - c1006;
+                let c1008: T = c4 * c915;
+                let c1009: T = c1007 - c1008;
+                let c1010: T = c5 * c918;
+                let c1011: T = c1009 - c1010;
+                self.sens[0usize][0usize] = c148;
+                self.sens[0usize][1usize] = c152;
+                self.sens[0usize][2usize] = c156;
+                self.sens[0usize][3usize] = c160;
+                self.sens[0usize][4usize] = c164;
+                self.sens[0usize][5usize] = c168;
+                self.sens[1usize][0usize] = c172;
+                self.sens[1usize][1usize] = c176;
+                self.sens[1usize][2usize] = c180;
+                self.sens[1usize][3usize] = c184;
+                self.sens[1usize][4usize] = c188;
+                self.sens[1usize][5usize] = c192;
+                self.sens[2usize][0usize] = c19;
+                self.sens[2usize][1usize] = c194;
+                self.sens[2usize][2usize] = c21;
+                self.sens[2usize][3usize] = c196;
+                self.sens[2usize][4usize] = c23;
+                self.sens[2usize][5usize] = c198;
+                self.curv[0usize][0usize] = c558;
+                self.curv[0usize][1usize] = c564;
+                self.curv[0usize][2usize] = c570;
+                self.curv[0usize][3usize] = c576;
+                self.curv[0usize][4usize] = c582;
+                self.curv[0usize][5usize] = c588;
+                self.curv[0usize][6usize] = c594;
+                self.curv[0usize][7usize] = c600;
+                self.curv[0usize][8usize] = c606;
+                self.curv[0usize][9usize] = c612;
+                self.curv[0usize][10usize] = c618;
+                self.curv[0usize][11usize] = c624;
+                self.curv[0usize][12usize] = c630;
+                self.curv[0usize][13usize] = c636;
+                self.curv[0usize][14usize] = c642;
+                self.curv[0usize][15usize] = c648;
+                self.curv[0usize][16usize] = c654;
+                self.curv[0usize][17usize] = c660;
+                self.curv[0usize][18usize] = c666;
+                self.curv[0usize][19usize] = c672;
+                self.curv[0usize][20usize] = c678;
+                self.curv[1usize][0usize] = c729;
+                self.curv[1usize][1usize] = c735;
+                self.curv[1usize][2usize] = c741;
+                self.curv[1usize][3usize] = c747;
+                self.curv[1usize][4usize] = c753;
+                self.curv[1usize][5usize] = c759;
+                self.curv[1usize][6usize] = c765;
+                self.curv[1usize][7usize] = c771;
+                self.curv[1usize][8usize] = c777;
+                self.curv[1usize][9usize] = c783;
+                self.curv[1usize][10usize] = c789;
+                self.curv[1usize][11usize] = c795;
+                self.curv[1usize][12usize] = c801;
+                self.curv[1usize][13usize] = c807;
+                self.curv[1usize][14usize] = c813;
+                self.curv[1usize][15usize] = c819;
+                self.curv[1usize][16usize] = c825;
+                self.curv[1usize][17usize] = c831;
+                self.curv[1usize][18usize] = c837;
+                self.curv[1usize][19usize] = c843;
+                self.curv[1usize][20usize] = c849;
+                self.curv[2usize][0usize] = c94;
+                self.curv[2usize][1usize] = c95;
+                self.curv[2usize][2usize] = c96;
+                self.curv[2usize][3usize] = c97;
+                self.curv[2usize][4usize] = c98;
+                self.curv[2usize][5usize] = c99;
+                self.curv[2usize][6usize] = c100;
+                self.curv[2usize][7usize] = c101;
+                self.curv[2usize][8usize] = c102;
+                self.curv[2usize][9usize] = c103;
+                self.curv[2usize][10usize] = c104;
+                self.curv[2usize][11usize] = c105;
+                self.curv[2usize][12usize] = c106;
+                self.curv[2usize][13usize] = c107;
+                self.curv[2usize][14usize] = c108;
+                self.curv[2usize][15usize] = c109;
+                self.curv[2usize][16usize] = c110;
+                self.curv[2usize][17usize] = c111;
+                self.curv[2usize][18usize] = c112;
+                self.curv[2usize][19usize] = c113;
+                self.curv[2usize][20usize] = c114;
+                self.hsum[0usize][0usize] = c919;
+                self.hsum[1usize][0usize] = c932;
+                self.hsum[1usize][1usize] = c933;
+                self.hsum[2usize][0usize] = c946;
+                self.hsum[2usize][1usize] = c947;
+                self.hsum[2usize][2usize] = c948;
+                self.hsum[3usize][0usize] = c961;
+                self.hsum[3usize][1usize] = c962;
+                self.hsum[3usize][2usize] = c963;
+                self.hsum[3usize][3usize] = c964;
+                self.hsum[4usize][0usize] = c977;
+                self.hsum[4usize][1usize] = c978;
+                self.hsum[4usize][2usize] = c979;
+                self.hsum[4usize][3usize] = c980;
+                self.hsum[4usize][4usize] = c981;
+                self.hsum[5usize][0usize] = c994;
+                self.hsum[5usize][1usize] = c995;
+                self.hsum[5usize][2usize] = c996;
+                self.hsum[5usize][3usize] = c997;
+                self.hsum[5usize][4usize] = c998;
+                self.hsum[5usize][5usize] = c999;
+                self.gsum[0usize] = c931;
+                self.gsum[1usize] = c945;
+                self.gsum[2usize] = c960;
+                self.gsum[3usize] = c976;
+                self.gsum[4usize] = c993;
+                self.gsum[5usize] = c1011;
+            }
+        }
+        {
+            let k: usize = 14usize;
+            {
+                {
+                    let c0: T = self.ubar[0usize];
+                    let c1: T = self.ubar[1usize];
+                    let c2: T = self.ubar[2usize];
+                    let c3: T = self.ubar[3usize];
+                    let c4: T = self.ubar[4usize];
+                    let c5: T = self.ubar[5usize];
+                    let c7: T = self.sens[0usize][0usize];
+                    let c8: T = self.sens[0usize][1usize];
+                    let c9: T = self.sens[0usize][2usize];
+                    let c10: T = self.sens[0usize][3usize];
+                    let c11: T = self.sens[0usize][4usize];
+                    let c12: T = self.sens[0usize][5usize];
+                    let c13: T = self.sens[1usize][0usize];
+                    let c14: T = self.sens[1usize][1usize];
+                    let c15: T = self.sens[1usize][2usize];
+                    let c16: T = self.sens[1usize][3usize];
+                    let c17: T = self.sens[1usize][4usize];
+                    let c18: T = self.sens[1usize][5usize];
+                    let c19: T = self.sens[2usize][0usize];
+                    let c20: T = self.sens[2usize][1usize];
+                    let c21: T = self.sens[2usize][2usize];
+                    let c22: T = self.sens[2usize][3usize];
+                    let c23: T = self.sens[2usize][4usize];
+                    let c24: T = self.sens[2usize][5usize];
+                    let c25: T = self.hsum[0usize][0usize];
+                    let c26: T = self.hsum[1usize][0usize];
+                    let c27: T = self.hsum[1usize][1usize];
+                    let c28: T = self.hsum[2usize][0usize];
+                    let c29: T = self.hsum[2usize][1usize];
+                    let c30: T = self.hsum[2usize][2usize];
+                    let c31: T = self.hsum[3usize][0usize];
+                    let c32: T = self.hsum[3usize][1usize];
+                    let c33: T = self.hsum[3usize][2usize];
+                    let c34: T = self.hsum[3usize][3usize];
+                    let c35: T = self.hsum[4usize][0usize];
+                    let c36: T = self.hsum[4usize][1usize];
+                    let c37: T = self.hsum[4usize][2usize];
+                    let c38: T = self.hsum[4usize][3usize];
+                    let c39: T = self.hsum[4usize][4usize];
+                    let c40: T = self.hsum[5usize][0usize];
+                    let c41: T = self.hsum[5usize][1usize];
+                    let c42: T = self.hsum[5usize][2usize];
+                    let c43: T = self.hsum[5usize][3usize];
+                    let c44: T = self.hsum[5usize][4usize];
+                    let c45: T = self.hsum[5usize][5usize];
+                    let c46: T = self.gsum[0usize];
+                    let c47: T = self.gsum[1usize];
+                    let c48: T = self.gsum[2usize];
+                    let c49: T = self.gsum[3usize];
+                    let c50: T = self.gsum[4usize];
+                    let c51: T = self.gsum[5usize];
+                    let c52: T = self.curv[0usize][0usize];
+                    let c53: T = self.curv[0usize][1usize];
+                    let c54: T = self.curv[0usize][2usize];
+                    let c55: T = self.curv[0usize][3usize];
+                    let c56: T = self.curv[0usize][4usize];
+                    let c57: T = self.curv[0usize][5usize];
+                    let c58: T = self.curv[0usize][6usize];
+                    let c59: T = self.curv[0usize][7usize];
+                    let c60: T = self.curv[0usize][8usize];
+                    let c61: T = self.curv[0usize][9usize];
+                    let c62: T = self.curv[0usize][10usize];
+                    let c63: T = self.curv[0usize][11usize];
+                    let c64: T = self.curv[0usize][12usize];
+                    let c65: T = self.curv[0usize][13usize];
+                    let c66: T = self.curv[0usize][14usize];
+                    let c67: T = self.curv[0usize][15usize];
+                    let c68: T = self.curv[0usize][16usize];
+                    let c69: T = self.curv[0usize][17usize];
+                    let c70: T = self.curv[0usize][18usize];
+                    let c71: T = self.curv[0usize][19usize];
+                    let c72: T = self.curv[0usize][20usize];
+                    let c73: T = self.curv[1usize][0usize];
+                    let c74: T = self.curv[1usize][1usize];
+                    let c75: T = self.curv[1usize][2usize];
+                    let c76: T = self.curv[1usize][3usize];
+                    let c77: T = self.curv[1usize][4usize];
+                    let c78: T = self.curv[1usize][5usize];
+                    let c79: T = self.curv[1usize][6usize];
+                    let c80: T = self.curv[1usize][7usize];
+                    let c81: T = self.curv[1usize][8usize];
+                    let c82: T = self.curv[1usize][9usize];
+                    let c83: T = self.curv[1usize][10usize];
+                    let c84: T = self.curv[1usize][11usize];
+                    let c85: T = self.curv[1usize][12usize];
+                    let c86: T = self.curv[1usize][13usize];
+                    let c87: T = self.curv[1usize][14usize];
+                    let c88: T = self.curv[1usize][15usize];
+                    let c89: T = self.curv[1usize][16usize];
+                    let c90: T = self.curv[1usize][17usize];
+                    let c91: T = self.curv[1usize][18usize];
+                    let c92: T = self.curv[1usize][19usize];
+                    let c93: T = self.curv[1usize][20usize];
+                    let c94: T = self.curv[2usize][0usize];
+                    let c95: T = self.curv[2usize][1usize];
+                    let c96: T = self.curv[2usize][2usize];
+                    let c97: T = self.curv[2usize][3usize];
+                    let c98: T = self.curv[2usize][4usize];
+                    let c99: T = self.curv[2usize][5usize];
+                    let c100: T = self.curv[2usize][6usize];
+                    let c101: T = self.curv[2usize][7usize];
+                    let c102: T = self.curv[2usize][8usize];
+                    let c103: T = self.curv[2usize][9usize];
+                    let c104: T = self.curv[2usize][10usize];
+                    let c105: T = self.curv[2usize][11usize];
+                    let c106: T = self.curv[2usize][12usize];
+                    let c107: T = self.curv[2usize][13usize];
+                    let c108: T = self.curv[2usize][14usize];
+                    let c109: T = self.curv[2usize][15usize];
+                    let c110: T = self.curv[2usize][16usize];
+                    let c111: T = self.curv[2usize][17usize];
+                    let c112: T = self.curv[2usize][18usize];
+                    let c113: T = self.curv[2usize][19usize];
+                    let c114: T = self.curv[2usize][20usize];
+                    let c115: T = if k.min(2usize) == 0usize {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c116: T = if k.min(2usize) == 1usize {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c117: T = if k.min(2usize) == 2usize {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c119: T = self.jac[k][0usize];
+                    let c120: T = self.jac[k][1usize];
+                    let c121: T = self.jac[k][2usize];
+                    let c122: T = self.jac[k][3usize];
+                    let c123: T = self.jac[k][4usize];
+                    let c124: T = self.jac[k][5usize];
+                    let c126: T = self.obs[k][0usize];
+                    let c127: T = self.obs[k][1usize];
+                    let c128: T = reference.track[k][0usize];
+                    let c129: T = reference.track[k][1usize];
+                    let c130: T = self.jac[k][6usize];
+                    let c131: T = self.jac[k][7usize];
+                    let c132: T = self.jac[k][8usize];
+                    let c133: T = self.jac[k][9usize];
+                    let c134: T = self.jac[k][10usize];
+                    let c135: T = self.jac[k][11usize];
+                    let c136: T = self.jac[k][12usize];
+                    let c137: T = self.jac[k][13usize];
+                    let c138: T = self.jac[k][14usize];
+                    let c139: T = self.jac[k][15usize];
+                    let c140: T = self.pen0_h[k][0usize];
+                    let c141: T = self.pen0_h[k][1usize];
+                    let c142: T = self.pen0_h[k][2usize];
+                    let c143: T = self.pen0_g[k][0usize];
+                    let c144: T = self.pen0_g[k][1usize];
+                    let c145: T = c19 * c119;
+                    let c146: T = c7 + c145;
+                    let c147: T = c115 * c121;
+                    let c148: T = c146 + c147;
+                    let c149: T = c20 * c119;
+                    let c150: T = c8 + c149;
+                    let c151: T = c115 * c122;
+                    let c152: T = c150 + c151;
+                    let c153: T = c21 * c119;
+                    let c154: T = c9 + c153;
+                    let c155: T = c116 * c121;
+                    let c156: T = c154 + c155;
+                    let c157: T = c22 * c119;
+                    let c158: T = c10 + c157;
+                    let c159: T = c116 * c122;
+                    let c160: T = c158 + c159;
+                    let c161: T = c23 * c119;
+                    let c162: T = c11 + c161;
+                    let c163: T = c117 * c121;
+                    let c164: T = c162 + c163;
+                    let c165: T = c24 * c119;
+                    let c166: T = c12 + c165;
+                    let c167: T = c117 * c122;
+                    let c168: T = c166 + c167;
+                    let c169: T = c19 * c120;
+                    let c170: T = c13 + c169;
+                    let c171: T = c115 * c123;
+                    let c172: T = c170 + c171;
+                    let c173: T = c20 * c120;
+                    let c174: T = c14 + c173;
+                    let c175: T = c115 * c124;
+                    let c176: T = c174 + c175;
+                    let c177: T = c21 * c120;
+                    let c178: T = c15 + c177;
+                    let c179: T = c116 * c123;
+                    let c180: T = c178 + c179;
+                    let c181: T = c22 * c120;
+                    let c182: T = c16 + c181;
+                    let c183: T = c116 * c124;
+                    let c184: T = c182 + c183;
+                    let c185: T = c23 * c120;
+                    let c186: T = c17 + c185;
+                    let c187: T = c117 * c123;
+                    let c188: T = c186 + c187;
+                    let c189: T = c24 * c120;
+                    let c190: T = c18 + c189;
+                    let c191: T = c117 * c124;
+                    let c192: T = c190 + c191;
+                    let c193: T = c115 * <T as ::mpc_runtime::Scalar>::constant(0.1);
+                    let c194: T = c20 + c193;
+                    let c195: T = c116 * <T as ::mpc_runtime::Scalar>::constant(0.1);
+                    let c196: T = c22 + c195;
+                    let c197: T = c117 * <T as ::mpc_runtime::Scalar>::constant(0.1);
+                    let c198: T = c24 + c197;
+                    let c199: T = c0 * c148;
+                    let c200: T = c126 - c199;
+                    let c201: T = c1 * c152;
+                    let c202: T = c200 - c201;
+                    let c203: T = c2 * c156;
+                    let c204: T = c202 - c203;
+                    let c205: T = c3 * c160;
+                    let c206: T = c204 - c205;
+                    let c207: T = c4 * c164;
+                    let c208: T = c206 - c207;
+                    let c209: T = c5 * c168;
+                    let c210: T = c208 - c209;
+                    let c211: T = c0 * c172;
+                    let c212: T = c127 - c211;
+                    let c213: T = c1 * c176;
+                    let c214: T = c212 - c213;
+                    let c215: T = c2 * c180;
+                    let c216: T = c214 - c215;
+                    let c217: T = c3 * c184;
+                    let c218: T = c216 - c217;
+                    let c219: T = c4 * c188;
+                    let c220: T = c218 - c219;
+                    let c221: T = c5 * c192;
+                    let c222: T = c220 - c221;
+                    let c223: T = c210 - c128;
+                    let c225: T = c148 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                    let c226: T = c223 * c225;
+                    let c227: T = c46 + c226;
+                    let c228: T = c148 * c225;
+                    let c229: T = c25 + c228;
+                    let c230: T = c152 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                    let c231: T = c223 * c230;
+                    let c232: T = c47 + c231;
+                    let c233: T = c148 * c230;
+                    let c234: T = c26 + c233;
+                    let c235: T = c152 * c230;
+                    let c236: T = c27 + c235;
+                    let c237: T = c156 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                    let c238: T = c223 * c237;
+                    let c239: T = c48 + c238;
+                    let c240: T = c148 * c237;
+                    let c241: T = c28 + c240;
+                    let c242: T = c152 * c237;
+                    let c243: T = c29 + c242;
+                    let c244: T = c156 * c237;
+                    let c245: T = c30 + c244;
+                    let c246: T = c160 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                    let c247: T = c223 * c246;
+                    let c248: T = c49 + c247;
+                    let c249: T = c148 * c246;
+                    let c250: T = c31 + c249;
+                    let c251: T = c152 * c246;
+                    let c252: T = c32 + c251;
+                    let c253: T = c156 * c246;
+                    let c254: T = c33 + c253;
+                    let c255: T = c160 * c246;
+                    let c256: T = c34 + c255;
+                    let c257: T = c164 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                    let c258: T = c223 * c257;
+                    let c259: T = c50 + c258;
+                    let c260: T = c148 * c257;
+                    let c261: T = c35 + c260;
+                    let c262: T = c152 * c257;
+                    let c263: T = c36 + c262;
+                    let c264: T = c156 * c257;
+                    let c265: T = c37 + c264;
+                    let c266: T = c160 * c257;
+                    let c267: T = c38 + c266;
+                    let c268: T = c164 * c257;
+                    let c269: T = c39 + c268;
+                    let c270: T = c168 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                    let c271: T = c223 * c270;
+                    let c272: T = c51 + c271;
+                    let c273: T = c148 * c270;
+                    let c274: T = c40 + c273;
+                    let c275: T = c152 * c270;
+                    let c276: T = c41 + c275;
+                    let c277: T = c156 * c270;
+                    let c278: T = c42 + c277;
+                    let c279: T = c160 * c270;
+                    let c280: T = c43 + c279;
+                    let c281: T = c164 * c270;
+                    let c282: T = c44 + c281;
+                    let c283: T = c168 * c270;
+                    let c284: T = c45 + c283;
+                    let c285: T = c222 - c129;
+                    let c286: T = c172 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                    let c287: T = c285 * c286;
+                    let c288: T = c227 + c287;
+                    let c289: T = c172 * c286;
+                    let c290: T = c229 + c289;
+                    let c291: T = c176 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                    let c292: T = c285 * c291;
+                    let c293: T = c232 + c292;
+                    let c294: T = c172 * c291;
+                    let c295: T = c234 + c294;
+                    let c296: T = c176 * c291;
+                    let c297: T = c236 + c296;
+                    let c298: T = c180 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                    let c299: T = c285 * c298;
+                    let c300: T = c239 + c299;
+                    let c301: T = c172 * c298;
+                    let c302: T = c241 + c301;
+                    let c303: T = c176 * c298;
+                    let c304: T = c243 + c303;
+                    let c305: T = c180 * c298;
+                    let c306: T = c245 + c305;
+                    let c307: T = c184 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                    let c308: T = c285 * c307;
+                    let c309: T = c248 + c308;
+                    let c310: T = c172 * c307;
+                    let c311: T = c250 + c310;
+                    let c312: T = c176 * c307;
+                    let c313: T = c252 + c312;
+                    let c314: T = c180 * c307;
+                    let c315: T = c254 + c314;
+                    let c316: T = c184 * c307;
+                    let c317: T = c256 + c316;
+                    let c318: T = c188 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                    let c319: T = c285 * c318;
+                    let c320: T = c259 + c319;
+                    let c321: T = c172 * c318;
+                    let c322: T = c261 + c321;
+                    let c323: T = c176 * c318;
+                    let c324: T = c263 + c323;
+                    let c325: T = c180 * c318;
+                    let c326: T = c265 + c325;
+                    let c327: T = c184 * c318;
+                    let c328: T = c267 + c327;
+                    let c329: T = c188 * c318;
+                    let c330: T = c269 + c329;
+                    let c331: T = c192 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                    let c332: T = c285 * c331;
+                    let c333: T = c272 + c332;
+                    let c334: T = c172 * c331;
+                    let c335: T = c274 + c334;
+                    let c336: T = c176 * c331;
+                    let c337: T = c276 + c336;
+                    let c338: T = c180 * c331;
+                    let c339: T = c278 + c338;
+                    let c340: T = c184 * c331;
+                    let c341: T = c280 + c340;
+                    let c342: T = c188 * c331;
+                    let c343: T = c282 + c342;
+                    let c344: T = c192 * c331;
+                    let c345: T = c284 + c344;
+                    let c346: T = c199 + c201;
+                    let c347: T = c203 + c346;
+                    let c348: T = c205 + c347;
+                    let c349: T = c207 + c348;
+                    let c350: T = c209 + c349;
+                    let c351: T = c211 + c213;
+                    let c352: T = c215 + c351;
+                    let c353: T = c217 + c352;
+                    let c354: T = c219 + c353;
+                    let c355: T = c221 + c354;
+                    let c356: T = c140 * c350;
+                    let c357: T = c143 - c356;
+                    let c358: T = c141 * c355;
+                    let c359: T = c357 - c358;
+                    let c360: T = c141 * c350;
+                    let c361: T = c144 - c360;
+                    let c362: T = c142 * c355;
+                    let c363: T = c361 - c362;
+                    let c364: T = c140 * c148;
+                    let c365: T = c141 * c172;
+                    let c366: T = c364 + c365;
+                    let c367: T = c140 * c152;
+                    let c368: T = c141 * c176;
+                    let c369: T = c367 + c368;
+                    let c370: T = c140 * c156;
+                    let c371: T = c141 * c180;
+                    let c372: T = c370 + c371;
+                    let c373: T = c140 * c160;
+                    let c374: T = c141 * c184;
+                    let c375: T = c373 + c374;
+                    let c376: T = c140 * c164;
+                    let c377: T = c141 * c188;
+                    let c378: T = c376 + c377;
+                    let c379: T = c140 * c168;
+                    let c380: T = c141 * c192;
+                    let c381: T = c379 + c380;
+                    let c382: T = c141 * c148;
+                    let c383: T = c142 * c172;
+                    let c384: T = c382 + c383;
+                    let c385: T = c141 * c152;
+                    let c386: T = c142 * c176;
+                    let c387: T = c385 + c386;
+                    let c388: T = c141 * c156;
+                    let c389: T = c142 * c180;
+                    let c390: T = c388 + c389;
+                    let c391: T = c141 * c160;
+                    let c392: T = c142 * c184;
+                    let c393: T = c391 + c392;
+                    let c394: T = c141 * c164;
+                    let c395: T = c142 * c188;
+                    let c396: T = c394 + c395;
+                    let c397: T = c141 * c168;
+                    let c398: T = c142 * c192;
+                    let c399: T = c397 + c398;
+                    let c400: T = c148 * c359;
+                    let c401: T = c288 + c400;
+                    let c402: T = c172 * c363;
+                    let c403: T = c401 + c402;
+                    let c404: T = c148 * c366;
+                    let c405: T = c290 + c404;
+                    let c406: T = c172 * c384;
+                    let c407: T = c405 + c406;
+                    let c408: T = c152 * c359;
+                    let c409: T = c293 + c408;
+                    let c410: T = c176 * c363;
+                    let c411: T = c409 + c410;
+                    let c412: T = c152 * c366;
+                    let c413: T = c295 + c412;
+                    let c414: T = c176 * c384;
+                    let c415: T = c413 + c414;
+                    let c416: T = c152 * c369;
+                    let c417: T = c297 + c416;
+                    let c418: T = c176 * c387;
+                    let c419: T = c417 + c418;
+                    let c420: T = c156 * c359;
+                    let c421: T = c300 + c420;
+                    let c422: T = c180 * c363;
+                    let c423: T = c421 + c422;
+                    let c424: T = c156 * c366;
+                    let c425: T = c302 + c424;
+                    let c426: T = c180 * c384;
+                    let c427: T = c425 + c426;
+                    let c428: T = c156 * c369;
+                    let c429: T = c304 + c428;
+                    let c430: T = c180 * c387;
+                    let c431: T = c429 + c430;
+                    let c432: T = c156 * c372;
+                    let c433: T = c306 + c432;
+                    let c434: T = c180 * c390;
+                    let c435: T = c433 + c434;
+                    let c436: T = c160 * c359;
+                    let c437: T = c309 + c436;
+                    let c438: T = c184 * c363;
+                    let c439: T = c437 + c438;
+                    let c440: T = c160 * c366;
+                    let c441: T = c311 + c440;
+                    let c442: T = c184 * c384;
+                    let c443: T = c441 + c442;
+                    let c444: T = c160 * c369;
+                    let c445: T = c313 + c444;
+                    let c446: T = c184 * c387;
+                    let c447: T = c445 + c446;
+                    let c448: T = c160 * c372;
+                    let c449: T = c315 + c448;
+                    let c450: T = c184 * c390;
+                    let c451: T = c449 + c450;
+                    let c452: T = c160 * c375;
+                    let c453: T = c317 + c452;
+                    let c454: T = c184 * c393;
+                    let c455: T = c453 + c454;
+                    let c456: T = c164 * c359;
+                    let c457: T = c320 + c456;
+                    let c458: T = c188 * c363;
+                    let c459: T = c457 + c458;
+                    let c460: T = c164 * c366;
+                    let c461: T = c322 + c460;
+                    let c462: T = c188 * c384;
+                    let c463: T = c461 + c462;
+                    let c464: T = c164 * c369;
+                    let c465: T = c324 + c464;
+                    let c466: T = c188 * c387;
+                    let c467: T = c465 + c466;
+                    let c468: T = c164 * c372;
+                    let c469: T = c326 + c468;
+                    let c470: T = c188 * c390;
+                    let c471: T = c469 + c470;
+                    let c472: T = c164 * c375;
+                    let c473: T = c328 + c472;
+                    let c474: T = c188 * c393;
+                    let c475: T = c473 + c474;
+                    let c476: T = c164 * c378;
+                    let c477: T = c330 + c476;
+                    let c478: T = c188 * c396;
+                    let c479: T = c477 + c478;
+                    let c480: T = c168 * c359;
+                    let c481: T = c333 + c480;
+                    let c482: T = c192 * c363;
+                    let c483: T = c481 + c482;
+                    let c484: T = c168 * c366;
+                    let c485: T = c335 + c484;
+                    let c486: T = c192 * c384;
+                    let c487: T = c485 + c486;
+                    let c488: T = c168 * c369;
+                    let c489: T = c337 + c488;
+                    let c490: T = c192 * c387;
+                    let c491: T = c489 + c490;
+                    let c492: T = c168 * c372;
+                    let c493: T = c339 + c492;
+                    let c494: T = c192 * c390;
+                    let c495: T = c493 + c494;
+                    let c496: T = c168 * c375;
+                    let c497: T = c341 + c496;
+                    let c498: T = c192 * c393;
+                    let c499: T = c497 + c498;
+                    let c500: T = c168 * c378;
+                    let c501: T = c343 + c500;
+                    let c502: T = c192 * c396;
+                    let c503: T = c501 + c502;
+                    let c504: T = c168 * c381;
+                    let c505: T = c345 + c504;
+                    let c506: T = c192 * c399;
+                    let c507: T = c505 + c506;
+                    let c508: T = c19 * c130;
+                    let c509: T = c115 * c131;
+                    let c510: T = c508 + c509;
+                    let c511: T = c20 * c130;
+                    let c512: T = c115 * c132;
+                    let c513: T = c511 + c512;
+                    let c514: T = c21 * c130;
+                    let c515: T = c116 * c131;
+                    let c516: T = c514 + c515;
+                    let c517: T = c22 * c130;
+                    let c518: T = c116 * c132;
+                    let c519: T = c517 + c518;
+                    let c520: T = c23 * c130;
+                    let c521: T = c117 * c131;
+                    let c522: T = c520 + c521;
+                    let c523: T = c24 * c130;
+                    let c524: T = c117 * c132;
+                    let c525: T = c523 + c524;
+                    let c526: T = c19 * c131;
+                    let c527: T = c20 * c131;
+                    let c528: T = c115 * c133;
+                    let c529: T = c527 + c528;
+                    let c530: T = c21 * c131;
+                    let c531: T = c22 * c131;
+                    let c532: T = c116 * c133;
+                    let c533: T = c531 + c532;
+                    let c534: T = c23 * c131;
+                    let c536: T = c117 * c133;
+                    let c538: T = c19 * c132;
+                    let c539: T = c528 + c538;
+                    let c540: T = c20 * c132;
+                    let c541: T = c115 * c134;
+                    let c542: T = c540 + c541;
+                    let c543: T = c21 * c132;
+                    let c544: T = c532 + c543;
+                    let c545: T = c22 * c132;
+                    let c546: T = c116 * c134;
+                    let c547: T = c545 + c546;
+                    let c548: T = c23 * c132;
+                    let c549: T = c536 + c548;
+                    let c550: T = c24 * c132;
+                    let c551: T = c117 * c134;
+                    let c552: T = c550 + c551;
+                    let c553: T = c94 * c119;
+                    let c554: T = c52 + c553;
+                    let c555: T = c19 * c510;
+                    let c556: T = c554 + c555;
+                    let c557: T = c115 * c526;
+                    let c558: T = c556 + c557;
+                    let c559: T = c95 * c119;
+                    let c560: T = c53 + c559;
+                    let c561: T = c20 * c510;
+                    let c562: T = c560 + c561;
+                    let c563: T = c115 * c539;
+                    let c564: T = c562 + c563;
+                    let c565: T = c96 * c119;
+                    let c566: T = c54 + c565;
+                    let c567: T = c20 * c513;
+                    let c568: T = c566 + c567;
+                    let c569: T = c115 * c542;
+                    let c570: T = c568 + c569;
+                    let c571: T = c97 * c119;
+                    let c572: T = c55 + c571;
+                    let c573: T = c21 * c510;
+                    let c574: T = c572 + c573;
+                    let c575: T = c116 * c526;
+                    let c576: T = c574 + c575;
+                    let c577: T = c98 * c119;
+                    let c578: T = c56 + c577;
+                    let c579: T = c21 * c513;
+                    let c580: T = c578 + c579;
+                    let c581: T = c116 * c529;
+                    let c582: T = c580 + c581;
+                    let c583: T = c99 * c119;
+                    let c584: T = c57 + c583;
+                    let c585: T = c21 * c516;
+                    let c586: T = c584 + c585;
+                    let c587: T = c116 * c530;
+                    let c588: T = c586 + c587;
+                    let c589: T = c100 * c119;
+                    let c590: T = c58 + c589;
+                    let c591: T = c22 * c510;
+                    let c592: T = c590 + c591;
+                    let c593: T = c116 * c539;
+                    let c594: T = c592 + c593;
+                    let c595: T = c101 * c119;
+                    let c596: T = c59 + c595;
+                    let c597: T = c22 * c513;
+                    let c598: T = c596 + c597;
+                    let c599: T = c116 * c542;
+                    let c600: T = c598 + c599;
+                    let c601: T = c102 * c119;
+                    let c602: T = c60 + c601;
+                    let c603: T = c22 * c516;
+                    let c604: T = c602 + c603;
+                    let c605: T = c116 * c544;
+                    let c606: T = c604 + c605;
+                    let c607: T = c103 * c119;
+                    let c608: T = c61 + c607;
+                    let c609: T = c22 * c519;
+                    let c610: T = c608 + c609;
+                    let c611: T = c116 * c547;
+                    let c612: T = c610 + c611;
+                    let c613: T = c104 * c119;
+                    let c614: T = c62 + c613;
+                    let c615: T = c23 * c510;
+                    let c616: T = c614 + c615;
+                    let c617: T = c117 * c526;
+                    let c618: T = c616 + c617;
+                    let c619: T = c105 * c119;
+                    let c620: T = c63 + c619;
+                    let c621: T = c23 * c513;
+                    let c622: T = c620 + c621;
+                    let c623: T = c117 * c529;
+                    let c624: T = c622 + c623;
+                    let c625: T = c106 * c119;
+                    let c626: T = c64 + c625;
+                    let c627: T = c23 * c516;
+                    let c628: T = c626 + c627;
+                    let c629: T = c117 * c530;
+                    let c630: T = c628 + c629;
+                    let c631: T = c107 * c119;
+                    let c632: T = c65 + c631;
+                    let c633: T = c23 * c519;
+                    let c634: T = c632 + c633;
+                    let c635: T = c117 * c533;
+                    let c636: T = c634 + c635;
+                    let c637: T = c108 * c119;
+                    let c638: T = c66 + c637;
+                    let c639: T = c23 * c522;
+                    let c640: T = c638 + c639;
+                    let c641: T = c117 * c534;
+                    let c642: T = c640 + c641;
+                    let c643: T = c109 * c119;
+                    let c644: T = c67 + c643;
+                    let c645: T = c24 * c510;
+                    let c646: T = c644 + c645;
+                    let c647: T = c117 * c539;
+                    let c648: T = c646 + c647;
+                    let c649: T = c110 * c119;
+                    let c650: T = c68 + c649;
+                    let c651: T = c24 * c513;
+                    let c652: T = c650 + c651;
+                    let c653: T = c117 * c542;
+                    let c654: T = c652 + c653;
+                    let c655: T = c111 * c119;
+                    let c656: T = c69 + c655;
+                    let c657: T = c24 * c516;
+                    let c658: T = c656 + c657;
+                    let c659: T = c117 * c544;
+                    let c660: T = c658 + c659;
+                    let c661: T = c112 * c119;
+                    let c662: T = c70 + c661;
+                    let c663: T = c24 * c519;
+                    let c664: T = c662 + c663;
+                    let c665: T = c117 * c547;
+                    let c666: T = c664 + c665;
+                    let c667: T = c113 * c119;
+                    let c668: T = c71 + c667;
+                    let c669: T = c24 * c522;
+                    let c670: T = c668 + c669;
+                    let c671: T = c117 * c549;
+                    let c672: T = c670 + c671;
+                    let c673: T = c114 * c119;
+                    let c674: T = c72 + c673;
+                    let c675: T = c24 * c525;
+                    let c676: T = c674 + c675;
+                    let c677: T = c117 * c552;
+                    let c678: T = c676 + c677;
+                    let c679: T = c19 * c135;
+                    let c680: T = c115 * c136;
+                    let c681: T = c679 + c680;
+                    let c682: T = c20 * c135;
+                    let c683: T = c115 * c137;
+                    let c684: T = c682 + c683;
+                    let c685: T = c21 * c135;
+                    let c686: T = c116 * c136;
+                    let c687: T = c685 + c686;
+                    let c688: T = c22 * c135;
+                    let c689: T = c116 * c137;
+                    let c690: T = c688 + c689;
+                    let c691: T = c23 * c135;
+                    let c692: T = c117 * c136;
+                    let c693: T = c691 + c692;
+                    let c694: T = c24 * c135;
+                    let c695: T = c117 * c137;
+                    let c696: T = c694 + c695;
+                    let c697: T = c19 * c136;
+                    let c698: T = c20 * c136;
+                    let c699: T = c115 * c138;
+                    let c700: T = c698 + c699;
+                    let c701: T = c21 * c136;
+                    let c702: T = c22 * c136;
+                    let c703: T = c116 * c138;
+                    let c704: T = c702 + c703;
+                    let c705: T = c23 * c136;
+                    let c707: T = c117 * c138;
+                    let c709: T = c19 * c137;
+                    let c710: T = c699 + c709;
+                    let c711: T = c20 * c137;
+                    let c712: T = c115 * c139;
+                    let c713: T = c711 + c712;
+                    let c714: T = c21 * c137;
+                    let c715: T = c703 + c714;
+                    let c716: T = c22 * c137;
+                    let c717: T = c116 * c139;
+                    let c718: T = c716 + c717;
+                    let c719: T = c23 * c137;
+                    let c720: T = c707 + c719;
+                    let c721: T = c24 * c137;
+                    let c722: T = c117 * c139;
+                    let c723: T = c721 + c722;
+                    let c724: T = c94 * c120;
+                    let c725: T = c73 + c724;
+                    let c726: T = c19 * c681;
+                    let c727: T = c725 + c726;
+                    let c728: T = c115 * c697;
+                    let c729: T = c727 + c728;
+                    let c730: T = c95 * c120;
+                    let c731: T = c74 + c730;
+                    let c732: T = c20 * c681;
+                    let c733: T = c731 + c732;
+                    let c734: T = c115 * c710;
+                    let c735: T = c733 + c734;
+                    let c736: T = c96 * c120;
+                    let c737: T = c75 + c736;
+                    let c738: T = c20 * c684;
+                    let c739: T = c737 + c738;
+                    let c740: T = c115 * c713;
+                    let c741: T = c739 + c740;
+                    let c742: T = c97 * c120;
+                    let c743: T = c76 + c742;
+                    let c744: T = c21 * c681;
+                    let c745: T = c743 + c744;
+                    let c746: T = c116 * c697;
+                    let c747: T = c745 + c746;
+                    let c748: T = c98 * c120;
+                    let c749: T = c77 + c748;
+                    let c750: T = c21 * c684;
+                    let c751: T = c749 + c750;
+                    let c752: T = c116 * c700;
+                    let c753: T = c751 + c752;
+                    let c754: T = c99 * c120;
+                    let c755: T = c78 + c754;
+                    let c756: T = c21 * c687;
+                    let c757: T = c755 + c756;
+                    let c758: T = c116 * c701;
+                    let c759: T = c757 + c758;
+                    let c760: T = c100 * c120;
+                    let c761: T = c79 + c760;
+                    let c762: T = c22 * c681;
+                    let c763: T = c761 + c762;
+                    let c764: T = c116 * c710;
+                    let c765: T = c763 + c764;
+                    let c766: T = c101 * c120;
+                    let c767: T = c80 + c766;
+                    let c768: T = c22 * c684;
+                    let c769: T = c767 + c768;
+                    let c770: T = c116 * c713;
+                    let c771: T = c769 + c770;
+                    let c772: T = c102 * c120;
+                    let c773: T = c81 + c772;
+                    let c774: T = c22 * c687;
+                    let c775: T = c773 + c774;
+                    let c776: T = c116 * c715;
+                    let c777: T = c775 + c776;
+                    let c778: T = c103 * c120;
+                    let c779: T = c82 + c778;
+                    let c780: T = c22 * c690;
+                    let c781: T = c779 + c780;
+                    let c782: T = c116 * c718;
+                    let c783: T = c781 + c782;
+                    let c784: T = c104 * c120;
+                    let c785: T = c83 + c784;
+                    let c786: T = c23 * c681;
+                    let c787: T = c785 + c786;
+                    let c788: T = c117 * c697;
+                    let c789: T = c787 + c788;
+                    let c790: T = c105 * c120;
+                    let c791: T = c84 + c790;
+                    let c792: T = c23 * c684;
+                    let c793: T = c791 + c792;
+                    let c794: T = c117 * c700;
+                    let c795: T = c793 + c794;
+                    let c796: T = c106 * c120;
+                    let c797: T = c85 + c796;
+                    let c798: T = c23 * c687;
+                    let c799: T = c797 + c798;
+                    let c800: T = c117 * c701;
+                    let c801: T = c799 + c800;
+                    let c802: T = c107 * c120;
+                    let c803: T = c86 + c802;
+                    let c804: T = c23 * c690;
+                    let c805: T = c803 + c804;
+                    let c806: T = c117 * c704;
+                    let c807: T = c805 + c806;
+                    let c808: T = c108 * c120;
+                    let c809: T = c87 + c808;
+                    let c810: T = c23 * c693;
+                    let c811: T = c809 + c810;
+                    let c812: T = c117 * c705;
+                    let c813: T = c811 + c812;
+                    let c814: T = c109 * c120;
+                    let c815: T = c88 + c814;
+                    let c816: T = c24 * c681;
+                    let c817: T = c815 + c816;
+                    let c818: T = c117 * c710;
+                    let c819: T = c817 + c818;
+                    let c820: T = c110 * c120;
+                    let c821: T = c89 + c820;
+                    let c822: T = c24 * c684;
+                    let c823: T = c821 + c822;
+                    let c824: T = c117 * c713;
+                    let c825: T = c823 + c824;
+                    let c826: T = c111 * c120;
+                    let c827: T = c90 + c826;
+                    let c828: T = c24 * c687;
+                    let c829: T = c827 + c828;
+                    let c830: T = c117 * c715;
+                    let c831: T = c829 + c830;
+                    let c832: T = c112 * c120;
+                    let c833: T = c91 + c832;
+                    let c834: T = c24 * c690;
+                    let c835: T = c833 + c834;
+                    let c836: T = c117 * c718;
+                    let c837: T = c835 + c836;
+                    let c838: T = c113 * c120;
+                    let c839: T = c92 + c838;
+                    let c840: T = c24 * c693;
+                    let c841: T = c839 + c840;
+                    let c842: T = c117 * c720;
+                    let c843: T = c841 + c842;
+                    let c844: T = c114 * c120;
+                    let c845: T = c93 + c844;
+                    let c846: T = c24 * c696;
+                    let c847: T = c845 + c846;
+                    let c848: T = c117 * c723;
+                    let c849: T = c847 + c848;
+                    let c850: T = c126 - c128;
+                    let c851: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c850;
+                    let c852: T = c127 - c129;
+                    let c853: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c852;
+                    let c854: T = c143 + c851;
+                    let c855: T = c144 + c853;
+                    let c856: T = c558 * c854;
+                    let c857: T = c729 * c855;
+                    let c858: T = c856 + c857;
+                    let c859: T = c564 * c854;
+                    let c860: T = c735 * c855;
+                    let c861: T = c859 + c860;
+                    let c862: T = c570 * c854;
+                    let c863: T = c741 * c855;
+                    let c864: T = c862 + c863;
+                    let c865: T = c576 * c854;
+                    let c866: T = c747 * c855;
+                    let c867: T = c865 + c866;
+                    let c868: T = c582 * c854;
+                    let c869: T = c753 * c855;
+                    let c870: T = c868 + c869;
+                    let c871: T = c588 * c854;
+                    let c872: T = c759 * c855;
+                    let c873: T = c871 + c872;
+                    let c874: T = c594 * c854;
+                    let c875: T = c765 * c855;
+                    let c876: T = c874 + c875;
+                    let c877: T = c600 * c854;
+                    let c878: T = c771 * c855;
+                    let c879: T = c877 + c878;
+                    let c880: T = c606 * c854;
+                    let c881: T = c777 * c855;
+                    let c882: T = c880 + c881;
+                    let c883: T = c612 * c854;
+                    let c884: T = c783 * c855;
+                    let c885: T = c883 + c884;
+                    let c886: T = c618 * c854;
+                    let c887: T = c789 * c855;
+                    let c888: T = c886 + c887;
+                    let c889: T = c624 * c854;
+                    let c890: T = c795 * c855;
+                    let c891: T = c889 + c890;
+                    let c892: T = c630 * c854;
+                    let c893: T = c801 * c855;
+                    let c894: T = c892 + c893;
+                    let c895: T = c636 * c854;
+                    let c896: T = c807 * c855;
+                    let c897: T = c895 + c896;
+                    let c898: T = c642 * c854;
+                    let c899: T = c813 * c855;
+                    let c900: T = c898 + c899;
+                    let c901: T = c648 * c854;
+                    let c902: T = c819 * c855;
+                    let c903: T = c901 + c902;
+                    let c904: T = c654 * c854;
+                    let c905: T = c825 * c855;
+                    let c906: T = c904 + c905;
+                    let c907: T = c660 * c854;
+                    let c908: T = c831 * c855;
+                    let c909: T = c907 + c908;
+                    let c910: T = c666 * c854;
+                    let c911: T = c837 * c855;
+                    let c912: T = c910 + c911;
+                    let c913: T = c672 * c854;
+                    let c914: T = c843 * c855;
+                    let c915: T = c913 + c914;
+                    let c916: T = c678 * c854;
+                    let c917: T = c849 * c855;
+                    let c918: T = c916 + c917;
+                    let c919: T = c407 + c858;
+                    let c920: T = c0 * c858;
+                    let c921: T = c403 - c920;
+                    let c922: T = c1 * c861;
+                    let c923: T = c921 - c922;
+                    let c924: T = c2 * c867;
+                    let c925: T = c923 - c924;
+                    let c926: T = c3 * c876;
+                    let c927: T = c925 - c926;
+                    let c928: T = c4 * c888;
+                    let c929: T = c927 - c928;
+                    let c930: T = c5 * c903;
+                    let c931: T = c929 - c930;
+                    let c932: T = c415 + c861;
+                    let c933: T = c419 + c864;
+                    let c934: T = c0 * c861;
+                    let c935: T = c411 - c934;
+                    let c936: T = c1 * c864;
+                    let c937: T = c935 - c936;
+                    let c938: T = c2 * c870;
+                    let c939: T = c937 - c938;
+                    let c940: T = c3 * c879;
+                    let c941: T = c939 - c940;
+                    let c942: T = c4 * c891;
+                    let c943: T = c941 - c942;
+                    let c944: T = c5 * c906;
+                    let c945: T = c943 - c944;
+                    let c946: T = c427 + c867;
+                    let c947: T = c431 + c870;
+                    let c948: T = c435 + c873;
+                    let c949: T = c0 * c867;
+                    let c950: T = c423 - c949;
+                    let c951: T = c1 * c870;
+                    let c952: T = c950 - c951;
+                    let c953: T = c2 * c873;
+                    let c954: T = c952 - c953;
+                    let c955: T = c3 * c882;
+                    let c956: T = c954 - c955;
+                    let c957: T = c4 * c894;
+                    let c958: T = c956 - c957;
+                    let c959: T = c5 * c909;
+                    let c960: T = c958 - c959;
+                    let c961: T = c443 + c876;
+                    let c962: T = c447 + c879;
+                    let c963: T = c451 + c882;
+                    let c964: T = c455 + c885;
+                    let c965: T = c0 * c876;
+                    let c966: T = c439 - c965;
+                    let c967: T = c1 * c879;
+                    let c968: T = c966 - c967;
+                    let c969: T = c2 * c882;
+                    let c970: T = c968 - c969;
+                    let c971: T = c3 * c885;
+                    let c972: T = c970 - c971;
+                    let c973: T = c4 * c897;
+                    let c974: T = c972 - c973;
+                    let c975: T = c5 * c912;
+                    let c976: T = c974 - c975;
+                    let c977: T = c463 + c888;
+                    let c978: T = c467 + c891;
+                    let c979: T = c471 + c894;
+                    let c980: T = c475 + c897;
+                    let c981: T = c479 + c900;
+                    let c982: T = c0 * c888;
+                    let c983: T = c459 - c982;
+                    let c984: T = c1 * c891;
+                    let c985: T = c983 - c984;
+                    let c986: T = c2 * c894;
+                    let c987: T = c985 - c986;
+                    let c988: T = c3 * c897;
+                    let c989: T = c987 - c988;
+                    let c990: T = c4 * c900;
+                    let c991: T = c989 - c990;
+                    let c992: T = c5 * c915;
+                    let c993: T = c991 - c992;
+                    let c994: T = c487 + c903;
+                    let c995: T = c491 + c906;
+                    let c996: T = c495 + c909;
+                    let c997: T = c499 + c912;
+                    let c998: T = c503 + c915;
+                    let c999: T = c507 + c918;
+                    let c1000: T = c0 * c903;
+                    let c1001: T = c483 - c1000;
+                    let c1002: T = c1 * c906;
+                    let c1003: T = c1001 - c1002;
+                    let c1004: T = c2 * c909;
+                    let c1005: T = c1003 - c1004;
+                    let c1006: T = c3 * c912;
+                    let c1007: T = c1005 - c1006;
+                    let c1008: T = c4 * c915;
+                    let c1009: T = c1007 - c1008;
+                    let c1010: T = c5 * c918;
+                    let c1011: T = c1009 - c1010;
+                    self.sens[0usize][0usize] = c148;
+                    self.sens[0usize][1usize] = c152;
+                    self.sens[0usize][2usize] = c156;
+                    self.sens[0usize][3usize] = c160;
+                    self.sens[0usize][4usize] = c164;
+                    self.sens[0usize][5usize] = c168;
+                    self.sens[1usize][0usize] = c172;
+                    self.sens[1usize][1usize] = c176;
+                    self.sens[1usize][2usize] = c180;
+                    self.sens[1usize][3usize] = c184;
+                    self.sens[1usize][4usize] = c188;
+                    self.sens[1usize][5usize] = c192;
+                    self.sens[2usize][0usize] = c19;
+                    self.sens[2usize][1usize] = c194;
+                    self.sens[2usize][2usize] = c21;
+                    self.sens[2usize][3usize] = c196;
+                    self.sens[2usize][4usize] = c23;
+                    self.sens[2usize][5usize] = c198;
+                    self.curv[0usize][0usize] = c558;
+                    self.curv[0usize][1usize] = c564;
+                    self.curv[0usize][2usize] = c570;
+                    self.curv[0usize][3usize] = c576;
+                    self.curv[0usize][4usize] = c582;
+                    self.curv[0usize][5usize] = c588;
+                    self.curv[0usize][6usize] = c594;
+                    self.curv[0usize][7usize] = c600;
+                    self.curv[0usize][8usize] = c606;
+                    self.curv[0usize][9usize] = c612;
+                    self.curv[0usize][10usize] = c618;
+                    self.curv[0usize][11usize] = c624;
+                    self.curv[0usize][12usize] = c630;
+                    self.curv[0usize][13usize] = c636;
+                    self.curv[0usize][14usize] = c642;
+                    self.curv[0usize][15usize] = c648;
+                    self.curv[0usize][16usize] = c654;
+                    self.curv[0usize][17usize] = c660;
+                    self.curv[0usize][18usize] = c666;
+                    self.curv[0usize][19usize] = c672;
+                    self.curv[0usize][20usize] = c678;
+                    self.curv[1usize][0usize] = c729;
+                    self.curv[1usize][1usize] = c735;
+                    self.curv[1usize][2usize] = c741;
+                    self.curv[1usize][3usize] = c747;
+                    self.curv[1usize][4usize] = c753;
+                    self.curv[1usize][5usize] = c759;
+                    self.curv[1usize][6usize] = c765;
+                    self.curv[1usize][7usize] = c771;
+                    self.curv[1usize][8usize] = c777;
+                    self.curv[1usize][9usize] = c783;
+                    self.curv[1usize][10usize] = c789;
+                    self.curv[1usize][11usize] = c795;
+                    self.curv[1usize][12usize] = c801;
+                    self.curv[1usize][13usize] = c807;
+                    self.curv[1usize][14usize] = c813;
+                    self.curv[1usize][15usize] = c819;
+                    self.curv[1usize][16usize] = c825;
+                    self.curv[1usize][17usize] = c831;
+                    self.curv[1usize][18usize] = c837;
+                    self.curv[1usize][19usize] = c843;
+                    self.curv[1usize][20usize] = c849;
+                    self.curv[2usize][0usize] = c94;
+                    self.curv[2usize][1usize] = c95;
+                    self.curv[2usize][2usize] = c96;
+                    self.curv[2usize][3usize] = c97;
+                    self.curv[2usize][4usize] = c98;
+                    self.curv[2usize][5usize] = c99;
+                    self.curv[2usize][6usize] = c100;
+                    self.curv[2usize][7usize] = c101;
+                    self.curv[2usize][8usize] = c102;
+                    self.curv[2usize][9usize] = c103;
+                    self.curv[2usize][10usize] = c104;
+                    self.curv[2usize][11usize] = c105;
+                    self.curv[2usize][12usize] = c106;
+                    self.curv[2usize][13usize] = c107;
+                    self.curv[2usize][14usize] = c108;
+                    self.curv[2usize][15usize] = c109;
+                    self.curv[2usize][16usize] = c110;
+                    self.curv[2usize][17usize] = c111;
+                    self.curv[2usize][18usize] = c112;
+                    self.curv[2usize][19usize] = c113;
+                    self.curv[2usize][20usize] = c114;
+                    self.hsum[0usize][0usize] = c919;
+                    self.hsum[1usize][0usize] = c932;
+                    self.hsum[1usize][1usize] = c933;
+                    self.hsum[2usize][0usize] = c946;
+                    self.hsum[2usize][1usize] = c947;
+                    self.hsum[2usize][2usize] = c948;
+                    self.hsum[3usize][0usize] = c961;
+                    self.hsum[3usize][1usize] = c962;
+                    self.hsum[3usize][2usize] = c963;
+                    self.hsum[3usize][3usize] = c964;
+                    self.hsum[4usize][0usize] = c977;
+                    self.hsum[4usize][1usize] = c978;
+                    self.hsum[4usize][2usize] = c979;
+                    self.hsum[4usize][3usize] = c980;
+                    self.hsum[4usize][4usize] = c981;
+                    self.hsum[5usize][0usize] = c994;
+                    self.hsum[5usize][1usize] = c995;
+                    self.hsum[5usize][2usize] = c996;
+                    self.hsum[5usize][3usize] = c997;
+                    self.hsum[5usize][4usize] = c998;
+                    self.hsum[5usize][5usize] = c999;
+                    self.gsum[0usize] = c931;
+                    self.gsum[1usize] = c945;
+                    self.gsum[2usize] = c960;
+                    self.gsum[3usize] = c976;
+                    self.gsum[4usize] = c993;
+                    self.gsum[5usize] = c1011;
+                }
+            }
+        }
+        for a in 0..6usize {
+            for b in 0..=a {
+                self.qp.h[a][b] = self.hsum[a][b];
+                self.qp.h[b][a] = self.hsum[a][b];
+            }
+        }
+        for a in 0..6usize {
+            self.qp.g[a] = self.gsum[a];
+        }
+        ::mpc_runtime::psd::convexify_block::<
+            T,
+            6usize,
+            6usize,
+            21usize,
+        >(&mut self.qp.h, &mut self.qp.g, &self.ubar);
+        let mut lo = [-<T as ::mpc_runtime::Real>::INFINITY; 2usize];
+        let mut hi = [<T as ::mpc_runtime::Real>::INFINITY; 2usize];
+        lo[0usize] = ::mpc_runtime::Real::max(
+            lo[0usize],
+            <T as ::mpc_runtime::Scalar>::constant(0.0),
+        );
+        hi[0usize] = ::mpc_runtime::Real::min(
+            hi[0usize],
+            <T as ::mpc_runtime::Scalar>::constant(1.0),
+        );
+        lo[1usize] = ::mpc_runtime::Real::max(
+            lo[1usize],
+            <T as ::mpc_runtime::Scalar>::constant(-1.5),
+        );
+        hi[1usize] = ::mpc_runtime::Real::min(
+            hi[1usize],
+            <T as ::mpc_runtime::Scalar>::constant(1.5),
+        );
+        for j in 0..3usize {
+            for i in 0..2usize {
+                self.qp.lb[j * 2usize + i] = lo[i];
+                self.qp.ub[j * 2usize + i] = hi[i];
+            }
+        }
+        Ok(())
+    }
+    /// The QP's point for the nominal moves: the moves and the smallest slacks that
+    /// hold the soft rows (the violations).
+    fn nominal_point(&self) -> [T; 6usize] {
+        let mut z = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+        z[..6usize].copy_from_slice(&self.ubar);
+        z
+    }
+    /// The scaled KKT residual of the current linearisation's point (`nominal_point`)
+    /// with the multipliers `y_bounds`, `y_rows` (convention `Hz + g + y_b + A'y_r
+    /// = 0`): stationarity and complementarity over `max(1, |grad|)`, and the
+    /// violation of the increment rows. The QP models the objective exactly to first
+    /// order, so this is the problem's own KKT residual.
+    #[allow(clippy::all)]
+    fn kkt_residual(
+        &self,
+        z: &[T; 6usize],
+        y_bounds: &[T; 6usize],
+        y_rows: &[T; 0usize],
+    ) -> T {
+        let hz = self.qp.hessian_times(z);
+        let mut grad_norm = <T as ::mpc_runtime::Real>::ONE;
+        let mut stat = <T as ::mpc_runtime::Real>::ZERO;
+        let mut compl = <T as ::mpc_runtime::Real>::ZERO;
+        let mut primal = <T as ::mpc_runtime::Real>::ZERO;
+        let mut residual: [T; 6usize] = ::core::array::from_fn(|i| {
+            hz[i] + self.qp.g[i] + y_bounds[i]
+        });
+        self.qp.add_rows_transpose_times(y_rows, &mut residual);
+        for i in 0..6usize {
+            let gi = hz[i] + self.qp.g[i];
+            grad_norm = ::mpc_runtime::Real::max(
+                grad_norm,
+                ::mpc_runtime::Real::abs(gi),
+            );
+            stat = ::mpc_runtime::Real::max(stat, ::mpc_runtime::Real::abs(residual[i]));
+            let (lb, ub, y) = (self.qp.lb[i], self.qp.ub[i], y_bounds[i]);
+            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(ub)
+            {
+                compl = ::mpc_runtime::Real::max(
+                    compl,
+                    y
+                        * ::mpc_runtime::Real::max(
+                            ub - z[i],
+                            <T as ::mpc_runtime::Real>::ZERO,
+                        ),
+                );
+            }
+            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lb)
+            {
+                compl = ::mpc_runtime::Real::max(
+                    compl,
+                    -y
+                        * ::mpc_runtime::Real::max(
+                            z[i] - lb,
+                            <T as ::mpc_runtime::Real>::ZERO,
+                        ),
+                );
+            }
+            primal = ::mpc_runtime::Real::max(
+                primal,
+                ::mpc_runtime::Real::max(lb - z[i], z[i] - ub),
+            );
+        }
+        let values = self.qp.rows_times(z);
+        for r in 0..0usize {
+            let (lo, hi, y, v) = (self.qp.lba[r], self.qp.uba[r], y_rows[r], values[r]);
+            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(hi)
+            {
+                compl = ::mpc_runtime::Real::max(
+                    compl,
+                    y
+                        * ::mpc_runtime::Real::max(
+                            hi - v,
+                            <T as ::mpc_runtime::Real>::ZERO,
+                        ),
+                );
+            }
+            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lo)
+            {
+                compl = ::mpc_runtime::Real::max(
+                    compl,
+                    -y
+                        * ::mpc_runtime::Real::max(
+                            v - lo,
+                            <T as ::mpc_runtime::Real>::ZERO,
+                        ),
+                );
+            }
+        }
+        for r in 0usize..0usize {
+            let (lo, hi, v) = (self.qp.lba[r], self.qp.uba[r], values[r]);
+            primal = ::mpc_runtime::Real::max(
+                primal,
+                ::mpc_runtime::Real::max(lo - v, v - hi),
+            );
+        }
+        ::mpc_runtime::Real::max(
+            ::mpc_runtime::Real::max(stat, compl) / grad_norm,
+            primal,
+        )
+    }
+    /// The objective of `moves` from `state`: the cost of the declared problem with
+    /// the model simulated, the soft bounds' slacks at their smallest (the
+    /// violations), and the penalties summed over their arrays' entries.
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    pub fn objective(
+        state: &ObstacleUnicycleExactState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &ObstacleUnicycleExactReference<T>,
+        params: &ObstacleUnicycleExactParams<T>,
+    ) -> T {
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut x = state.to_array();
+        for k in 0..15usize {
+            x = ObstacleUnicycleExact::step(&x, &moves[k.min(2usize)], &p);
+            let obs = ObstacleUnicycleExact::observed(&x, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            let e = obs[1usize] - reference.track[k][1usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            if k + 1 == 15usize {}
+            for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
+                cost += ObstacleUnicycleExact::penalty0_value(&x, &p, &e);
+            }
+        }
+        for j in 0..3usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+        }
+        for j in 0..3usize {
+            let e = moves[j][1usize] - uref[1usize];
+            let d = moves[j][1usize]
+                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+        }
+        cost
+    }
+    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+    /// where the objective is differentiable (a soft bound exactly at its limit takes
+    /// the side without its slack), by the adjoint: one pass simulating `moves` with
+    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+    /// gradient back. Overwrites the controller's linearisation (not its moves).
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    pub fn objective_gradient(
+        &mut self,
+        state: &ObstacleUnicycleExactState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &ObstacleUnicycleExactReference<T>,
+        params: &ObstacleUnicycleExactParams<T>,
+    ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
+        Self::check(state, reference, params)?;
+        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        self.xbar[0] = state.to_array();
+        for k in 0..15usize {
+            let (next, jac) = ObstacleUnicycleExact::linearize(
+                &self.xbar[k],
+                &moves[k.min(2usize)],
+                &p,
+            );
+            self.jac[k] = jac;
+            let (obs, obs_jac) = ObstacleUnicycleExact::observe(&next, &p);
+            self.obs[k] = obs;
+            self.obs_jac[k] = obs_jac;
+            let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+            for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
+                let grad = ObstacleUnicycleExact::penalty0_gradient(&next, &p, &e);
+                for i in 0..2usize {
+                    g[i] += grad[i];
+                }
+            }
+            self.pen0_g[k] = g;
+            self.xbar[k + 1] = next;
+        }
+        let model_finite = self.xbar.iter().all(|r| finite(r))
+            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
+            && self.obs_jac.iter().all(|r| finite(r))
+            && self.pen0_g.iter().all(|r| finite(r));
+        if !model_finite {
+            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+        }
+        let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+        let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+        for k in (0..15usize).rev() {
+            let obs = &self.obs[k];
+            let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+            dy[0usize]
+                += <T as ::mpc_runtime::Scalar>::constant(10.0)
+                    * (obs[0usize] - reference.track[k][0usize]);
+            dy[1usize]
+                += <T as ::mpc_runtime::Scalar>::constant(10.0)
+                    * (obs[1usize] - reference.track[k][1usize]);
+            if k + 1 == 15usize {}
+            let c: [[T; 3usize]; 2usize] = [
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+            ];
+            for o in 0..2usize {
+                for i in 0..3usize {
+                    lambda[i] += dy[o] * c[o][i];
+                }
+            }
+            for (i, s) in [0usize, 1usize].iter().enumerate() {
+                lambda[*s] += self.pen0_g[k][i];
+            }
+            let b: [[T; 2usize]; 3usize] = [
+                [self.jac[k][2usize], self.jac[k][3usize]],
+                [self.jac[k][4usize], self.jac[k][5usize]],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.1),
+                ],
+            ];
+            let m = k.min(2usize);
+            for i in 0..2usize {
+                for r in 0..3usize {
+                    grad[m * 2usize + i] += b[r][i] * lambda[r];
+                }
+            }
+            let a: [[T; 3usize]; 3usize] = [
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    self.jac[k][0usize],
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    self.jac[k][1usize],
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                ],
+            ];
+            lambda = ::core::array::from_fn(|i| {
+                let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                for r in 0..3usize {
+                    s += a[r][i] * lambda[r];
+                }
+                s
+            });
+        }
+        for j in 0..3usize {
+            let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            grad[j * 2usize + 0usize]
+                += <T as ::mpc_runtime::Scalar>::constant(0.2)
+                    * (moves[j][0usize] - uref[0usize])
+                    + <T as ::mpc_runtime::Scalar>::constant(0.1)
+                        * (moves[j][0usize] - previous);
+            if j > 0 {
+                grad[(j - 1) * 2usize + 0usize]
+                    -= <T as ::mpc_runtime::Scalar>::constant(0.1)
+                        * (moves[j][0usize] - previous);
+            }
+        }
+        for j in 0..3usize {
+            let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+            grad[j * 2usize + 1usize]
+                += <T as ::mpc_runtime::Scalar>::constant(0.2)
+                    * (moves[j][1usize] - uref[1usize])
+                    + <T as ::mpc_runtime::Scalar>::constant(0.1)
+                        * (moves[j][1usize] - previous);
+            if j > 0 {
+                grad[(j - 1) * 2usize + 1usize]
+                    -= <T as ::mpc_runtime::Scalar>::constant(0.1)
+                        * (moves[j][1usize] - previous);
+            }
+        }
+        if !finite(&grad) {
+            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+        }
+        Ok(grad)
+    }
+    ///Solves one step: runs up to 200 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (the exact Hessian of the objective in the moves, the model's curvature carried by second-order sensitivities, its eigenvalues floored so the QP stays convex), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance. The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    pub fn solve(
+        &mut self,
+        state: &ObstacleUnicycleExactState<T>,
+        reference: &ObstacleUnicycleExactReference<T>,
+        params: &ObstacleUnicycleExactParams<T>,
+    ) -> Result<ObstacleUnicycleExactStep<T>, ::mpc_runtime::mpc::SolveError> {
+        use ::mpc_runtime::mpc::SolveError;
+        Self::check(state, reference, params)?;
+        let warm = self.solver.warm_start();
+        for j in 0..3usize {
+            let src = (j + 1).min(2usize);
+            for i in 0..2usize {
+                self.ubar[j * 2usize + i] = self.moves[src][i];
+            }
+        }
+        self.linearize_at(state, reference, params)?;
+        let to_moves = |u: &[T; 6usize]| -> [[T; 2usize]; 3usize] {
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * 2usize + i]))
+        };
+        let mut merit = if true {
+            Self::objective(state, &to_moves(&self.ubar), reference, params)
+        } else {
+            <T as ::mpc_runtime::Real>::ZERO
+        };
+        let mut iterations = 0;
+        let mut qp_iterations = 0;
+        let mut qp_operations = 0;
+        let mut step_length = <T as ::mpc_runtime::Real>::ONE;
+        let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
+        let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
+        let mut converged = false;
+        loop {
+            if true && iterations > 0 {
+                let z0 = self.nominal_point();
+                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
+                if kkt <= <T as ::mpc_runtime::Scalar>::constant(0.000000001) {
+                    converged = true;
+                    break;
+                }
+            }
+            if iterations == 200usize {
+                break;
+            }
+            let solution = *self
+                .solver
+                .solve(&self.qp, ::mpc_runtime::qp::Start::Previous);
+            qp_operations += self.solver.operations();
+            qp_iterations += solution.iterations;
+            if let Some(e) = SolveError::from_qp(solution.status) {
+                if iterations == 0 {
+                    return Err(e);
+                }
+                break;
+            }
+            let qp_converged = solution.status == ::mpc_runtime::qp::QpStatus::Solved;
+            max_row_violation = solution.max_row_violation;
+            self.z = solution.z;
+            self.y_bounds = solution.y_bounds;
+            self.y_rows = solution.y_rows;
+            let qp_objective = solution.objective;
+            iterations += 1;
+            if !true {
+                let z0 = self.nominal_point();
+                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
+                for c in 0..6usize {
+                    self.ubar[c] = self.z[c];
+                }
+                converged = qp_converged;
+                break;
+            }
+            let z0 = self.nominal_point();
+            let predicted = self.qp.objective(&z0) - qp_objective;
+            let small = T::from_f64(1e-12)
+                * (<T as ::mpc_runtime::Real>::ONE + ::mpc_runtime::Real::abs(merit));
+            let start = self.ubar;
+            let mut alpha = <T as ::mpc_runtime::Real>::ONE;
+            let mut trial = start;
+            let mut trial_merit = merit;
+            for _ in 0..30 {
+                for c in 0..6usize {
+                    trial[c] = start[c] + alpha * (self.z[c] - start[c]);
+                }
+                trial_merit = Self::objective(
+                    state,
+                    &to_moves(&trial),
+                    reference,
+                    params,
+                );
+                let enough = trial_merit
+                    <= merit - T::from_f64(1e-4) * alpha * predicted;
+                if enough || predicted <= small {
+                    break;
+                }
+                alpha = alpha * T::from_f64(0.5);
+            }
+            step_length = alpha;
+            self.ubar = trial;
+            merit = trial_merit;
+            if self.linearize_at(state, reference, params).is_err() {
+                self.solver.restore_warm_start(&warm);
+                return Err(SolveError::ModelNonFinite);
+            }
+        }
+        let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
+        for j in 0..3usize {
+            for i in 0..2usize {
+                let v = j * 2usize + i;
+                self.moves[j][i] = ::mpc_runtime::Real::min(
+                    ::mpc_runtime::Real::max(self.ubar[v], self.qp.lb[v]),
+                    self.qp.ub[v],
+                );
+                bound_projection = ::mpc_runtime::Real::max(
+                    bound_projection,
+                    ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
+                );
+            }
+        }
+        let x0 = state.to_array();
+        let p = params.scalars();
+        let mut x = x0;
+        let mut states = [ObstacleUnicycleExactState::from_array(x0); 15usize];
+        for k in 0..15usize {
+            x = ObstacleUnicycleExact::step(&x, &self.moves[k.min(2usize)], &p);
+            states[k] = ObstacleUnicycleExactState::from_array(x);
+        }
+        let slacks: [T; 0usize] = if true {
+            let z0 = self.nominal_point();
+            ::core::array::from_fn(|s| z0[6usize + s])
+        } else {
+            ::core::array::from_fn(|s| self.z[6usize + s])
+        };
+        let status = if converged {
+            ::mpc_runtime::mpc::Status::Converged
+        } else {
+            ::mpc_runtime::mpc::Status::MaxIterations
+        };
+        Ok(ObstacleUnicycleExactStep {
+            input: ObstacleUnicycleExactInput::from_array(self.moves[0]),
+            moves: self.moves.map(ObstacleUnicycleExactInput::from_array),
+            states,
+            slacks,
+            objective: Self::objective(state, &self.moves, reference, params),
+            iterations,
+            qp_iterations,
+            kkt_residual: kkt,
+            step_length,
+            status,
+            max_row_violation,
+            bound_projection,
+            operations: iterations * ObstacleUnicycleExact::GENERATED_OPERATIONS
+                + qp_operations,
+        })
+    }
+}
+#[allow(clippy::identity_op)]
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ::mpc_runtime::mpc::Controller<T>
+for ObstacleUnicycleExact<T> {
+    fn solve_flat(
+        &mut self,
+        a: &::mpc_runtime::mpc::Arguments<'_, T>,
+        decision: &mut [T],
+    ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+        let lengths = [
+            (a.state.len(), 3usize),
+            (a.track.len(), 30usize),
+            (a.input_reference.len(), 2usize),
+            (a.previous_input.len(), 2usize),
+            (a.params.len(), 0usize),
+            (decision.len(), 6usize),
+        ];
+        if lengths.iter().any(|(got, want)| got != want) {
+            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+        }
+        let reference = ObstacleUnicycleExactReference {
+            track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                a.track[k * 2usize + c]
+            })),
+            input: ObstacleUnicycleExactInput::from_array(
+                ::core::array::from_fn(|i| a.input_reference[i]),
+            ),
+            previous_input: ObstacleUnicycleExactInput::from_array(
+                ::core::array::from_fn(|i| a.previous_input[i]),
+            ),
+        };
+        let state = ObstacleUnicycleExactState::from_array(
+            ::core::array::from_fn(|i| a.state[i]),
+        );
+        let mut params = ObstacleUnicycleExactParams::from_scalars(
+            ::core::array::from_fn(|i| a.params[i]),
+        );
+        if a.arrays.len() != 1usize {
+            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+        }
+        if !a.arrays[0usize].len().is_multiple_of(3usize) {
+            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+        }
+        params.obstacles.clear();
+        for e in a.arrays[0usize].chunks_exact(3usize) {
+            let entry = ObstacleUnicycleExactObstaclesEntry::from_array(
+                ::core::array::from_fn(|i| e[i]),
+            );
+            if params.obstacles.push(entry).is_err() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+        }
+        let step = self.solve(&state, &reference, &params)?;
+        for (j, m) in step.moves.iter().enumerate() {
+            for (i, v) in m.to_array().iter().enumerate() {
+                decision[j * 2usize + i] = *v;
+            }
+        }
+        for (s, v) in step.slacks.iter().enumerate() {
+            decision[6usize + s] = *v;
+        }
+        Ok(::mpc_runtime::mpc::Outcome {
+            status: step.status,
+            iterations: step.iterations,
+            qp_iterations: step.qp_iterations,
+            kkt_residual: step.kkt_residual,
+            objective: step.objective,
+            step_length: step.step_length,
+        })
+    }
+    fn set_moves_flat(
+        &mut self,
+        moves: &[T],
+    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+        if moves.len() != 6usize {
+            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+        }
+        self.moves = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+            moves[j * 2usize + i]
+        }));
+        Ok(())
+    }
+    fn reset(&mut self) {
+        ObstacleUnicycleExact::reset(self)
     }
 }

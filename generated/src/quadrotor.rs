@@ -3018,7 +3018,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
     }
     /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
     /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack): one linearisation along `moves`.
+    /// the side without its slack), by the adjoint: one pass simulating `moves` with
+    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+    /// gradient back. Overwrites the controller's linearisation (not its moves).
+    #[allow(clippy::all, unused_variables, unused_mut)]
     pub fn objective_gradient(
         &mut self,
         state: &QuadrotorState<T>,
@@ -3027,22 +3030,229 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
         params: &QuadrotorParams<T>,
     ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
-        self.ubar.copy_from_slice(moves.as_flattened());
-        self.linearize_at(state, reference, params)?;
-        let z = self.nominal_point();
-        let hz = self.qp.hessian_times(&z);
-        let grad: [T; 6usize] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
-        let mut grad = grad;
-        for r in 0..40usize {
-            let s = z[6usize + r];
-            if s > <T as ::mpc_runtime::Real>::ZERO {
-                let v = 6usize + r;
-                let weight = self.qp.g[v] + self.qp.h[v][v] * s;
-                let sign = -self.qp.a[r][v];
-                for c in 0..6usize {
-                    grad[c] += weight * sign * self.qp.a[r][c];
+        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        self.xbar[0] = state.to_array();
+        for k in 0..20usize {
+            let (next, jac) = Quadrotor::linearize(
+                &self.xbar[k],
+                &moves[k.min(2usize)],
+                &p,
+            );
+            self.jac[k] = jac;
+            let (obs, obs_jac) = Quadrotor::observe(&next, &p);
+            self.obs[k] = obs;
+            self.obs_jac[k] = obs_jac;
+            self.xbar[k + 1] = next;
+        }
+        let model_finite = self.xbar.iter().all(|r| finite(r))
+            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
+            && self.obs_jac.iter().all(|r| finite(r));
+        if !model_finite {
+            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+        }
+        let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+        let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+        for k in (0..20usize).rev() {
+            let obs = &self.obs[k];
+            let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            dy[0usize]
+                += <T as ::mpc_runtime::Scalar>::constant(40.0)
+                    * (obs[0usize] - reference.track[k][0usize]);
+            dy[1usize]
+                += <T as ::mpc_runtime::Scalar>::constant(40.0)
+                    * (obs[1usize] - reference.track[k][1usize]);
+            dy[2usize]
+                += <T as ::mpc_runtime::Scalar>::constant(2.0)
+                    * (obs[2usize] - reference.track[k][2usize]);
+            let v = <T as ::mpc_runtime::Scalar>::constant(-0.6) - obs[2usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                dy[2usize]
+                    += -<T as ::mpc_runtime::Real>::ONE
+                        * (<T as ::mpc_runtime::Scalar>::constant(100.0)
+                            + <T as ::mpc_runtime::Scalar>::constant(2.0) * v);
+            }
+            let v = obs[2usize] - <T as ::mpc_runtime::Scalar>::constant(0.6);
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                dy[2usize]
+                    += <T as ::mpc_runtime::Real>::ONE
+                        * (<T as ::mpc_runtime::Scalar>::constant(100.0)
+                            + <T as ::mpc_runtime::Scalar>::constant(2.0) * v);
+            }
+            if k + 1 == 20usize {
+                dy[3usize]
+                    += <T as ::mpc_runtime::Scalar>::constant(10.0)
+                        * (obs[3usize] - reference.track[k][3usize]);
+                dy[4usize]
+                    += <T as ::mpc_runtime::Scalar>::constant(10.0)
+                        * (obs[4usize] - reference.track[k][4usize]);
+                dy[5usize]
+                    += <T as ::mpc_runtime::Scalar>::constant(2.0)
+                        * (obs[5usize] - reference.track[k][5usize]);
+            }
+            let c: [[T; 6usize]; 6usize] = [
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                ],
+            ];
+            for o in 0..6usize {
+                for i in 0..6usize {
+                    lambda[i] += dy[o] * c[o][i];
                 }
             }
+            let b: [[T; 2usize]; 6usize] = [
+                [self.jac[k][8usize], self.jac[k][9usize]],
+                [self.jac[k][10usize], self.jac[k][11usize]],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.046875),
+                    <T as ::mpc_runtime::Scalar>::constant(-0.046875),
+                ],
+                [self.jac[k][12usize], self.jac[k][13usize]],
+                [self.jac[k][14usize], self.jac[k][15usize]],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(1.875),
+                    <T as ::mpc_runtime::Scalar>::constant(-1.875),
+                ],
+            ];
+            let m = k.min(2usize);
+            for i in 0..2usize {
+                for r in 0..6usize {
+                    grad[m * 2usize + i] += b[r][i] * lambda[r];
+                }
+            }
+            let a: [[T; 6usize]; 6usize] = [
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    self.jac[k][0usize],
+                    <T as ::mpc_runtime::Scalar>::constant(0.05),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    self.jac[k][1usize],
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    self.jac[k][2usize],
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.05),
+                    self.jac[k][3usize],
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.05),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    self.jac[k][4usize],
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    self.jac[k][5usize],
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    self.jac[k][6usize],
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    self.jac[k][7usize],
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                ],
+            ];
+            lambda = ::core::array::from_fn(|i| {
+                let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                for r in 0..6usize {
+                    s += a[r][i] * lambda[r];
+                }
+                s
+            });
+        }
+        for j in 0..3usize {
+            let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            grad[j * 2usize + 0usize]
+                += <T as ::mpc_runtime::Scalar>::constant(0.1)
+                    * (moves[j][0usize] - uref[0usize])
+                    + <T as ::mpc_runtime::Scalar>::constant(0.0)
+                        * (moves[j][0usize] - previous);
+            if j > 0 {
+                grad[(j - 1) * 2usize + 0usize]
+                    -= <T as ::mpc_runtime::Scalar>::constant(0.0)
+                        * (moves[j][0usize] - previous);
+            }
+        }
+        for j in 0..3usize {
+            let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+            grad[j * 2usize + 1usize]
+                += <T as ::mpc_runtime::Scalar>::constant(0.1)
+                    * (moves[j][1usize] - uref[1usize])
+                    + <T as ::mpc_runtime::Scalar>::constant(0.0)
+                        * (moves[j][1usize] - previous);
+            if j > 0 {
+                grad[(j - 1) * 2usize + 1usize]
+                    -= <T as ::mpc_runtime::Scalar>::constant(0.0)
+                        * (moves[j][1usize] - previous);
+            }
+        }
+        if !finite(&grad) {
+            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         Ok(grad)
     }

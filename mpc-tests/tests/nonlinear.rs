@@ -228,9 +228,24 @@ fn obstacle_cases() -> impl Strategy<Value = Case> {
         })
 }
 
+/// Both Hessians: the Gauss-Newton one (condensing unrolled) and the exact one (looped).
 #[test]
 fn obstacle_unicycle_is_optimal_for_the_witness() {
-    let mut c = Box::new(ObstacleUnicycle::new());
+    let gauss_newton = obstacle_unicycle_agrees(&mut *Box::new(ObstacleUnicycle::new()));
+    let exact = obstacle_unicycle_agrees(&mut *Box::new(ObstacleUnicycleExact::new()));
+    let mean = |t: &SqpTally| t.iterations as f64 / t.converged.max(1) as f64;
+    eprintln!(
+        "obstacle unicycle: {:.2} SQP iterations per converged solve with the exact Hessian, {:.2} with Gauss-Newton",
+        mean(&exact),
+        mean(&gauss_newton)
+    );
+    assert!(
+        mean(&exact) < mean(&gauss_newton),
+        "the exact Hessian takes no fewer iterations"
+    );
+}
+
+fn obstacle_unicycle_agrees<M: Model + Controller<f64>>(c: &mut M) -> SqpTally {
     // Active: the penalty is at least 1% of the objective at the answer.
     let active = |case: &Case, z: &[f64]| {
         let moves: Vec<Vec<f64>> = (0..3).map(|j| z[2 * j..2 * j + 2].to_vec()).collect();
@@ -246,7 +261,7 @@ fn obstacle_unicycle_is_optimal_for_the_witness() {
         }
         penalty >= 0.01 * total
     };
-    let t = sqp_agree(200, obstacle_cases(), &mut *c, &active);
+    let t = sqp_agree(200, obstacle_cases(), c, &active);
     assert!(
         t.active * 4 >= t.cases,
         "the penalty matters in too few cases"
@@ -255,6 +270,7 @@ fn obstacle_unicycle_is_optimal_for_the_witness() {
         t.other_minimum * 10 <= t.cases,
         "too many cases end in another local minimum"
     );
+    t
 }
 
 #[test]
@@ -427,4 +443,144 @@ fn semidefinite_parts_match_an_eigendecomposition() {
             Ok(())
         })
         .unwrap();
+}
+
+/// The Hessian `check` compares: the QP's move block against central differences of the
+/// emitted gradient, where the latter is positive definite (there the eigenvalue floor
+/// leaves the exact Hessian alone): `(compared, worst relative difference)`.
+fn hessian_gap<const N: usize>(
+    h: &[[f64; N]; N],
+    moves: [f64; N],
+    gradient: &mut dyn FnMut(&[f64; N]) -> [f64; N],
+) -> Option<f64> {
+    use nalgebra::DMatrix;
+    let step = 1e-5;
+    let mut fd = DMatrix::zeros(N, N);
+    for i in 0..N {
+        let (mut up, mut down) = (moves, moves);
+        up[i] += step;
+        down[i] -= step;
+        let (gu, gd) = (gradient(&up), gradient(&down));
+        for j in 0..N {
+            fd[(j, i)] = (gu[j] - gd[j]) / (2.0 * step);
+        }
+    }
+    let fd = (&fd + fd.transpose()) * 0.5;
+    let scale = fd.amax().max(1.0);
+    if fd.clone().symmetric_eigen().eigenvalues.min() <= 1e-4 * scale {
+        return None;
+    }
+    let mut worst = 0.0f64;
+    for i in 0..N {
+        for j in 0..N {
+            worst = worst.max((h[i][j] - fd[(i, j)]).abs() / scale);
+        }
+    }
+    Some(worst)
+}
+
+/// `sqp(hessian = exact)` takes the objective's own Hessian: at the answers of random
+/// obstacle steps (looped condensing, RK4, six moves: the Jacobi floor) and of the
+/// re-planner along scenario A (unrolled, two moves: the closed form), the QP's Hessian is
+/// central differences of the emitted gradient (itself checked against differences of the
+/// objective in `emitted_objective_and_gradient`).
+#[test]
+fn exact_hessians_are_the_objectives() {
+    use asr_models::controllers::AsrReplanner;
+    use asr_models::scenario::Scenario;
+    // The controllers and the tally, shared with the proptest closure.
+    let shared = RefCell::new((
+        Box::new(ObstacleUnicycleExact::new()),
+        Box::new(ObstacleUnicycleExact::new()),
+        0.0f64,
+        0usize,
+    ));
+    let mut runner = TestRunner::new(config::cases(60));
+    runner
+        .run(&obstacle_cases(), |case| {
+            let (c, g, worst, compared) = &mut *shared.borrow_mut();
+            let state = ObstacleUnicycleExactState::from_array([
+                case.state[0],
+                case.state[1],
+                case.state[2],
+            ]);
+            let reference = ObstacleUnicycleExactReference {
+                track: std::array::from_fn(|k| [case.track[k][0], case.track[k][1]]),
+                input: Default::default(),
+                previous_input: ObstacleUnicycleExactInput::from_array([
+                    case.previous_input[0],
+                    case.previous_input[1],
+                ]),
+            };
+            let mut params = ObstacleUnicycleExactParams::default();
+            for o in &case.arrays[0] {
+                params
+                    .obstacles
+                    .push(ObstacleUnicycleExactObstaclesEntry::from_array([
+                        o[0], o[1], o[2],
+                    ]))
+                    .unwrap();
+            }
+            c.set_moves(&std::array::from_fn(|j| {
+                ObstacleUnicycleExactInput::from_array([
+                    case.previous_moves[j][0].clamp(0.0, 1.0),
+                    case.previous_moves[j][1],
+                ])
+            }));
+            let Ok(step) = c.solve(&state, &reference, &params) else {
+                return Ok(());
+            };
+            // At a converged answer linearised where it stands (a bound projection of the
+            // order of rounding moves it nowhere).
+            if step.status != Status::Converged || step.bound_projection > 1e-12 {
+                return Ok(());
+            }
+            let h: [[f64; 6]; 6] = std::array::from_fn(|i| std::array::from_fn(|j| c.qp().h[i][j]));
+            let moves: [f64; 6] = std::array::from_fn(|i| step.moves[i / 2].to_array()[i % 2]);
+            let mut gradient = |u: &[f64; 6]| {
+                let m = std::array::from_fn(|j| [u[2 * j], u[2 * j + 1]]);
+                g.objective_gradient(&state, &m, &reference, &params)
+                    .unwrap()
+            };
+            if let Some(gap) = hessian_gap(&h, moves, &mut gradient) {
+                *worst = worst.max(gap);
+                *compared += 1;
+            }
+            Ok(())
+        })
+        .unwrap();
+    let (_, _, mut worst, mut compared) = *shared.borrow();
+    let obstacle_compared = compared;
+    let mut c = Box::new(AsrReplanner::new());
+    let mut g = Box::new(AsrReplanner::new());
+    for p in mpc_tests::asr::record(&Scenario::a(), 300)
+        .iter()
+        .step_by(3)
+    {
+        let r = &p.replan;
+        c.set_moves(&r.previous_moves);
+        let step = c.solve(&r.state, &r.reference, &r.params).unwrap();
+        if step.bound_projection > 1e-12 {
+            continue;
+        }
+        let h = c.qp().h;
+        let moves = [step.moves[0].r, step.moves[1].r];
+        let mut gradient = |u: &[f64; 2]| {
+            g.objective_gradient(&r.state, &[[u[0]], [u[1]]], &r.reference, &r.params)
+                .unwrap()
+        };
+        if let Some(gap) = hessian_gap(&h, moves, &mut gradient) {
+            worst = worst.max(gap);
+            compared += 1;
+        }
+    }
+    eprintln!(
+        "exact Hessians: {obstacle_compared} obstacle-unicycle and {} re-planner answers compared, worst difference {worst:.1e} of the largest entry",
+        compared - obstacle_compared
+    );
+    assert!(
+        obstacle_compared >= 20 && compared - obstacle_compared >= 50,
+        "too few answers compared"
+    );
+    assert!(worst <= 1e-5, "the exact Hessian is off by {worst:e}");
 }

@@ -9,13 +9,19 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use mpc_codegen::parse::{Section, Spec};
+use mpc_codegen::parse::Spec;
 use proc_macro2::TokenStream;
 
-/// Variants: (spec file stem, controller name, the section added).
+/// Variants: (spec file stem, controller name, the sections that replace the spec's of
+/// their kind).
 pub const VARIANTS: &[(&str, &str, &str)] = &[
     ("unicycle", "UnicycleLooped", "unroll never;"),
     ("asr_tracker", "AsrTrackerUnrolled", "unroll always;"),
+    (
+        "obstacle_unicycle",
+        "ObstacleUnicycleExact",
+        "unroll never; solver sqp(max_iter = 200, tol = 1e-9, hessian = exact);",
+    ),
 ];
 
 /// The `generated` crate's directory.
@@ -114,9 +120,13 @@ pub fn expansion(path: &Path) -> Result<Expansion, String> {
             variant.name = syn::Ident::new(name, variant.name.span());
             let extra: Spec = syn::parse_str(&format!("controller X {{ {section} }}"))
                 .map_err(|e| e.to_string())?;
-            variant
-                .sections
-                .retain(|s| !matches!(s, Section::Unroll(..)));
+            // The variant's sections replace the spec's of the same kind.
+            variant.sections.retain(|s| {
+                !extra
+                    .sections
+                    .iter()
+                    .any(|e| std::mem::discriminant(e) == std::mem::discriminant(s))
+            });
             variant.sections.extend(extra.sections);
             specs.push(variant);
         }

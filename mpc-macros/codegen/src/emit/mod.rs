@@ -182,6 +182,8 @@ pub struct PenaltyFunction {
     pub code: StraightLine,
     /// The value alone (for the objective).
     pub value: StraightLine,
+    /// The gradient alone (for the objective's gradient).
+    pub gradient: StraightLine,
     /// The states it depends on.
     pub args: Vec<usize>,
     /// The run-time array it sums over (its index among the arrays and its field name).
@@ -261,6 +263,7 @@ impl ModelFunctions {
                     PenaltyFunction {
                         code: straight_line(g, &outputs, &s, "t", &arg_from(first)),
                         value: straight_line(g, &[d.value], &s, "t", &arg_from(first)),
+                        gradient: straight_line(g, &d.grad, &s, "t", &arg_from(first)),
                         args: d.args.clone(),
                         array: p.over.clone(),
                         fields: d.fields.len(),
@@ -374,6 +377,9 @@ impl ModelFunctions {
             let vname = format_ident!("penalty{}_value", j);
             let (vb, vv) = (&pf.value.body, &pf.value.values[0]);
             let vdoc = format!("Penalty {j}'s value alone (what the objective sums).");
+            let gname = format_ident!("penalty{}_gradient", j);
+            let (gb, gv) = (&pf.gradient.body, &pf.gradient.values);
+            let gdoc = format!("Penalty {j}'s gradient alone (what the objective's gradient sums).");
             quote! {
                 #[doc = #doc]
                 #allow
@@ -387,6 +393,13 @@ impl ModelFunctions {
                 pub fn #vname<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np], e: &[S; #nf]) -> S {
                     #vb
                     #vv
+                }
+
+                #[doc = #gdoc]
+                #allow
+                pub fn #gname<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np], e: &[S; #nf]) -> [S; #na] {
+                    #gb
+                    [ #( #gv ),* ]
                 }
             }
         });

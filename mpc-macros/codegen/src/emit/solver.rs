@@ -791,6 +791,23 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
             }
         });
     }
+    let move_gradient: TokenStream = (0..nu)
+        .map(|i| {
+            let (r2, w2) = (
+                constant(&quote!(T), 2.0 * layout.input_weight[i]),
+                constant(&quote!(T), 2.0 * layout.rate_weight[i]),
+            );
+            quote! {
+                for j in 0..#nc {
+                    let previous = if j == 0 { uprev[#i] } else { moves[j - 1][#i] };
+                    grad[j * #nu + #i] += #r2 * (moves[j][#i] - uref[#i]) + #w2 * (moves[j][#i] - previous);
+                    if j > 0 {
+                        grad[(j - 1) * #nu + #i] -= #w2 * (moves[j][#i] - previous);
+                    }
+                }
+            }
+        })
+        .collect();
     let move_cost: TokenStream = (0..nu)
         .map(|i| {
             let (r, w) = (
@@ -804,6 +821,99 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                     cost += #r * e * e + #w * d * d;
                 }
             }
+        })
+        .collect();
+
+    // The objective's gradient by the adjoint: a forward pass storing the Jacobians, then
+    // `lambda = d cost / d x_{k+1}` swept back (`lambda_k = A_k' lambda_{k+1}` plus stage
+    // k's cost gradient), each stage's `B_k' lambda` added to the move it applies.
+    let entry_expr = |e: &Entry, place: &dyn Fn(usize) -> TokenStream| match *e {
+        Entry::Constant(v) => constant(&quote!(T), v),
+        Entry::Variable(i) => place(i),
+    };
+    let jac_at = |i: usize| quote!(self.jac[k][#i]);
+    let obs_jac_at = |i: usize| quote!(self.obs_jac[k][#i]);
+    let a_rows = (0..ns).map(|i| {
+        let row = (0..ns).map(|j| entry_expr(&f.jacobian.0[i * ns + j], &jac_at));
+        quote!([ #( #row ),* ])
+    });
+    let b_rows = (0..ns).map(|i| {
+        let row = (0..nu).map(|j| entry_expr(&f.jacobian.0[ns * ns + i * nu + j], &jac_at));
+        quote!([ #( #row ),* ])
+    });
+    let c_rows = (0..no).map(|o| {
+        let row = (0..ns).map(|i| entry_expr(&f.observe_jacobian.0[o * ns + i], &obs_jac_at));
+        quote!([ #( #row ),* ])
+    });
+    let mut adjoint_cost = TokenStream::new();
+    let term_grad = |t: &crate::condense::Term| {
+        let (o, c) = (t.observed, t.column);
+        let w2 = constant(&quote!(T), 2.0 * t.weight);
+        quote!(dy[#o] += #w2 * (obs[#o] - reference.track[k][#c]);)
+    };
+    for t in &layout.track {
+        adjoint_cost.extend(term_grad(t));
+    }
+    let terminal_grad: TokenStream = layout.terminal.iter().map(term_grad).collect();
+    for side in &layout.soft {
+        let o = side.observed;
+        let Some(limit) = limit_expr(&side.limit) else {
+            continue;
+        };
+        let (viol, sign) = if side.upper {
+            (quote!(obs[#o] - #limit), quote!(<T as #real>::ONE))
+        } else {
+            (quote!(#limit - obs[#o]), quote!(-<T as #real>::ONE))
+        };
+        let (w, rho2) = (
+            constant(&quote!(T), side.weight),
+            constant(
+                &quote!(T),
+                2.0 * side.weight * mpc_runtime::mpc::SOFT_L2_PER_L1,
+            ),
+        );
+        adjoint_cost.extend(quote! {
+            let v = #viol;
+            if v > #zero {
+                dy[#o] += #sign * (#w + #rho2 * v);
+            }
+        });
+    }
+    let mut adjoint_penalties = TokenStream::new();
+    let mut adjoint_penalty_stage = TokenStream::new();
+    for (j, pf) in f.penalties.iter().enumerate() {
+        let fg = format_ident!("pen{}_g", j);
+        let gname = format_ident!("penalty{}_gradient", j);
+        let na = pf.args.len();
+        let entries = match &pf.array {
+            Some((k, _)) => {
+                let field = array_name(model, *k);
+                quote!(params.#field.as_slice().iter().map(|e| e.to_array()))
+            }
+            None => quote!(::core::iter::once([#zero; 0])),
+        };
+        adjoint_penalty_stage.extend(quote! {
+            let mut g = [#zero; #na];
+            for e in #entries {
+                let grad = #name::#gname(&next, &p, &e);
+                for i in 0..#na { g[i] += grad[i]; }
+            }
+            self.#fg[k] = g;
+        });
+        let args = &pf.args;
+        adjoint_penalties.extend(quote! {
+            for (i, s) in [ #( #args ),* ].iter().enumerate() {
+                lambda[*s] += self.#fg[k][i];
+            }
+        });
+    }
+    let adjoint_finite: TokenStream = f
+        .penalties
+        .iter()
+        .enumerate()
+        .map(|(j, _)| {
+            let fg = format_ident!("pen{}_g", j);
+            quote!(&& self.#fg.iter().all(|r| finite(r)))
         })
         .collect();
 
@@ -882,36 +992,19 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
         y_bounds: [T; #n],
         y_rows: [T; #m],
     };
-    let (nominal_slacks, soft_gradient) = if nsoft > 0 {
-        (
-            quote! {
-                for r in 0..#nsoft {
-                    let mut v = #zero;
-                    for c in 0..#nuc {
-                        v += self.qp.a[r][c] * self.ubar[c];
-                    }
-                    let s = if #real::is_finite(self.qp.uba[r]) { v - self.qp.uba[r] } else { self.qp.lba[r] - v };
-                    z[#nuc + r] = #real::max(s, #zero);
+    let nominal_slacks = if nsoft > 0 {
+        quote! {
+            for r in 0..#nsoft {
+                let mut v = #zero;
+                for c in 0..#nuc {
+                    v += self.qp.a[r][c] * self.ubar[c];
                 }
-            },
-            quote! {
-                // A violated soft row adds (w + 2 rho s) times the violation's gradient.
-                let mut grad = grad;
-                for r in 0..#nsoft {
-                    let s = z[#nuc + r];
-                    if s > #zero {
-                        let v = #nuc + r;
-                        let weight = self.qp.g[v] + self.qp.h[v][v] * s;
-                        let sign = -self.qp.a[r][v];
-                        for c in 0..#nuc {
-                            grad[c] += weight * sign * self.qp.a[r][c];
-                        }
-                    }
-                }
-            },
-        )
+                let s = if #real::is_finite(self.qp.uba[r]) { v - self.qp.uba[r] } else { self.qp.lba[r] - v };
+                z[#nuc + r] = #real::max(s, #zero);
+            }
+        }
     } else {
-        (TokenStream::new(), TokenStream::new())
+        TokenStream::new()
     };
     let items = quote! {
         impl #name {
@@ -1107,15 +1200,70 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
 
             /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
             /// where the objective is differentiable (a soft bound exactly at its limit takes
-            /// the side without its slack): one linearisation along `moves`.
+            /// the side without its slack), by the adjoint: one pass simulating `moves` with
+            /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+            /// gradient back. Overwrites the controller's linearisation (not its moves).
+            #[allow(clippy::all, unused_variables, unused_mut)]
             pub fn objective_gradient(&mut self, state: &#state<T>, moves: &[[T; #nu]; #nc], reference: &#reference<T>, params: &#params<T>) -> Result<[T; #nuc], #rt::mpc::SolveError> {
                 Self::check(state, reference, params)?;
-                self.ubar.copy_from_slice(moves.as_flattened());
-                self.linearize_at(state, reference, params)?;
-                let z = self.nominal_point();
-                let hz = self.qp.hessian_times(&z);
-                let grad: [T; #nuc] = ::core::array::from_fn(|c| hz[c] + self.qp.g[c]);
-                #soft_gradient
+                let finite = |v: &[T]| v.iter().all(|x| #real::is_finite(*x));
+                let p = params.scalars();
+                let uref = reference.input.to_array();
+                let uprev = reference.previous_input.to_array();
+                self.xbar[0] = state.to_array();
+                for k in 0..#np {
+                    let (next, jac) = #name::linearize(&self.xbar[k], &moves[k.min(#last_move)], &p);
+                    self.jac[k] = jac;
+                    let (obs, obs_jac) = #name::observe(&next, &p);
+                    self.obs[k] = obs;
+                    self.obs_jac[k] = obs_jac;
+                    #adjoint_penalty_stage
+                    self.xbar[k + 1] = next;
+                }
+                let model_finite = self.xbar.iter().all(|r| finite(r))
+                    && self.jac.iter().all(|r| finite(r))
+                    && self.obs.iter().all(|r| finite(r))
+                    && self.obs_jac.iter().all(|r| finite(r))
+                    #adjoint_finite;
+                if !model_finite {
+                    return Err(#rt::mpc::SolveError::ModelNonFinite);
+                }
+                let mut grad = [#zero; #nuc];
+                let mut lambda = [#zero; #ns];
+                for k in (0..#np).rev() {
+                    let obs = &self.obs[k];
+                    let mut dy = [#zero; #no];
+                    #adjoint_cost
+                    if k + 1 == #np {
+                        #terminal_grad
+                    }
+                    let c: [[T; #ns]; #no] = [ #( #c_rows ),* ];
+                    for o in 0..#no {
+                        for i in 0..#ns {
+                            lambda[i] += dy[o] * c[o][i];
+                        }
+                    }
+                    #adjoint_penalties
+                    let b: [[T; #nu]; #ns] = [ #( #b_rows ),* ];
+                    let m = k.min(#last_move);
+                    for i in 0..#nu {
+                        for r in 0..#ns {
+                            grad[m * #nu + i] += b[r][i] * lambda[r];
+                        }
+                    }
+                    let a: [[T; #ns]; #ns] = [ #( #a_rows ),* ];
+                    lambda = ::core::array::from_fn(|i| {
+                        let mut s = #zero;
+                        for r in 0..#ns {
+                            s += a[r][i] * lambda[r];
+                        }
+                        s
+                    });
+                }
+                #move_gradient
+                if !finite(&grad) {
+                    return Err(#rt::mpc::SolveError::ModelNonFinite);
+                }
                 Ok(grad)
             }
 
