@@ -4420,18 +4420,22 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
         Ok(())
     }
     /// Simulates and linearises the model along the nominal moves `self.ubar`,
-    /// evaluates the penalties, condenses, and sets the QP's bounds.
+    /// evaluates the penalties, condenses, and sets the QP's bounds; returns the
+    /// objective of the nominal moves, [`Self::objective`]'s sums in its order, from
+    /// the values the linearisation computes anyway (the SQP's line search needs no
+    /// other pass at a point it linearises).
     #[allow(clippy::all, unused_variables, unused_mut)]
     fn linearize_at(
         &mut self,
         state: &AsrTrackerRtiState<T>,
         reference: &AsrTrackerRtiReference<T>,
         params: &AsrTrackerRtiParams<T>,
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+    ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
         let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
         self.xbar[0] = state.to_array();
         for k in 0..20usize {
             let m = k.min(1usize);
@@ -4439,9 +4443,75 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
             let (next, jac) = AsrTrackerRti::linearize(&self.xbar[k], &u, &p);
             self.jac[k] = jac;
             let (obs, obs_jac) = AsrTrackerRti::observe(&next, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
+            let e = obs[1usize] - reference.track[k][1usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
+            let e = obs[2usize] - reference.track[k][2usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            let v = -p[0usize] - obs[3usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+            }
+            let v = obs[3usize] - p[0usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+            }
+            let v = -p[1usize] - obs[4usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+            }
+            let v = obs[4usize] - p[1usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+            }
+            if k + 1 == 20usize {}
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             self.xbar[k + 1] = next;
+        }
+        let moves: [[T; 4usize]; 2usize] = ::core::array::from_fn(|j| ::core::array::from_fn(|
+            i|
+        self.ubar[j * 4usize + i]));
+        for j in 0..2usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+        }
+        for j in 0..2usize {
+            let e = moves[j][1usize] - uref[1usize];
+            let d = moves[j][1usize]
+                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+        }
+        for j in 0..2usize {
+            let e = moves[j][2usize] - uref[2usize];
+            let d = moves[j][2usize]
+                - if j == 0 { uprev[2usize] } else { moves[j - 1][2usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+        }
+        for j in 0..2usize {
+            let e = moves[j][3usize] - uref[3usize];
+            let d = moves[j][3usize]
+                - if j == 0 { uprev[3usize] } else { moves[j - 1][3usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
         }
         let model_finite = self.xbar.iter().all(|r| finite(r))
             && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
@@ -6256,7 +6326,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
             let r = 60usize + k;
             self.qp.uba[r] = p[1usize] - self.offset[r];
         }
-        Ok(())
+        Ok(cost)
     }
     /// The QP's point for the nominal moves: the moves and the smallest slacks that
     /// hold the soft rows (the violations).
@@ -6737,14 +6807,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
                 self.ubar[j * 4usize + i] = self.moves[src][i];
             }
         }
-        self.linearize_at(state, reference, params)?;
+        let mut merit = self.linearize_at(state, reference, params)?;
         let to_moves = |u: &[T; 8usize]| -> [[T; 4usize]; 2usize] {
             ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * 4usize + i]))
-        };
-        let mut merit = if false {
-            Self::objective(state, &to_moves(&self.ubar), reference, params)
-        } else {
-            <T as ::mpc_runtime::Real>::ZERO
         };
         let mut iterations = 0;
         let mut qp_iterations = 0;
@@ -6797,30 +6862,38 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
             let small = T::from_f64(1e-12)
                 * (<T as ::mpc_runtime::Real>::ONE + ::mpc_runtime::Real::abs(merit));
             let start = self.ubar;
+            let enough = |trial_merit: T, alpha: T| {
+                trial_merit <= merit - T::from_f64(1e-4) * alpha * predicted
+                    || predicted <= small
+            };
             let mut alpha = <T as ::mpc_runtime::Real>::ONE;
-            let mut trial = start;
-            let mut trial_merit = merit;
-            for _ in 0..30 {
-                for c in 0..8usize {
-                    trial[c] = start[c] + alpha * (self.z[c] - start[c]);
+            let mut trial: [T; 8usize] = ::core::array::from_fn(|c| self.z[c]);
+            self.ubar = trial;
+            let full = self.linearize_at(state, reference, params);
+            let mut trial_merit = full.unwrap_or(<T as ::mpc_runtime::Real>::INFINITY);
+            let mut linearised = full.is_ok();
+            if !enough(trial_merit, alpha) {
+                linearised = false;
+                for _ in 1..30 {
+                    alpha = alpha * T::from_f64(0.5);
+                    for c in 0..8usize {
+                        trial[c] = start[c] + alpha * (self.z[c] - start[c]);
+                    }
+                    trial_merit = Self::objective(
+                        state,
+                        &to_moves(&trial),
+                        reference,
+                        params,
+                    );
+                    if enough(trial_merit, alpha) {
+                        break;
+                    }
                 }
-                trial_merit = Self::objective(
-                    state,
-                    &to_moves(&trial),
-                    reference,
-                    params,
-                );
-                let enough = trial_merit
-                    <= merit - T::from_f64(1e-4) * alpha * predicted;
-                if enough || predicted <= small {
-                    break;
-                }
-                alpha = alpha * T::from_f64(0.5);
             }
             step_length = alpha;
             self.ubar = trial;
             merit = trial_merit;
-            if self.linearize_at(state, reference, params).is_err() {
+            if !linearised && self.linearize_at(state, reference, params).is_err() {
                 self.solver.restore_warm_start(&warm);
                 return Err(SolveError::ModelNonFinite);
             }
@@ -6839,14 +6912,23 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
                 );
             }
         }
-        let x0 = state.to_array();
-        let p = params.scalars();
-        let mut x = x0;
-        let mut states = [AsrTrackerRtiState::from_array(x0); 20usize];
-        for k in 0..20usize {
-            x = AsrTrackerRti::step(&x, &self.moves[k.min(1usize)], &p);
-            states[k] = AsrTrackerRtiState::from_array(x);
+        let projected = bound_projection != <T as ::mpc_runtime::Real>::ZERO || !false;
+        let mut states: [AsrTrackerRtiState<T>; 20usize] = ::core::array::from_fn(|k| AsrTrackerRtiState::from_array(
+            self.xbar[k + 1],
+        ));
+        if projected {
+            let p = params.scalars();
+            let mut x = state.to_array();
+            for k in 0..20usize {
+                x = AsrTrackerRti::step(&x, &self.moves[k.min(1usize)], &p);
+                states[k] = AsrTrackerRtiState::from_array(x);
+            }
         }
+        let objective = if projected {
+            Self::objective(state, &self.moves, reference, params)
+        } else {
+            merit
+        };
         let slacks: [T; 80usize] = if false {
             let z0 = self.nominal_point();
             ::core::array::from_fn(|s| z0[8usize + s])
@@ -6863,7 +6945,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
             moves: self.moves.map(AsrTrackerRtiInput::from_array),
             states,
             slacks,
-            objective: Self::objective(state, &self.moves, reference, params),
+            objective,
             iterations,
             qp_iterations,
             kkt_residual: kkt,

@@ -449,27 +449,50 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
         Ok(())
     }
     /// Simulates and linearises the model along the nominal moves `self.ubar`,
-    /// evaluates the penalties, condenses, and sets the QP's bounds.
+    /// evaluates the penalties, condenses, and sets the QP's bounds; returns the
+    /// objective of the nominal moves, [`Self::objective`]'s sums in its order, from
+    /// the values the linearisation computes anyway (the SQP's line search needs no
+    /// other pass at a point it linearises).
     #[allow(clippy::all, unused_variables, unused_mut)]
     fn linearize_at(
         &mut self,
         state: &DoubleIntegratorState<T>,
         reference: &DoubleIntegratorReference<T>,
         params: &DoubleIntegratorParams<T>,
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+    ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
         let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
         self.xbar[0] = state.to_array();
         for k in 0..20usize {
             let m = k.min(3usize);
             let u: [T; 1usize] = ::core::array::from_fn(|i| self.ubar[m * 1usize + i]);
             let next = DoubleIntegrator::step(&self.xbar[k], &u, &p);
             let (obs, obs_jac) = DoubleIntegrator::observe(&next, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            let e = obs[1usize] - reference.track[k][1usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(1.0) * e * e;
+            if k + 1 == 20usize {
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += <T as ::mpc_runtime::Scalar>::constant(50.0) * e * e;
+            }
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             self.xbar[k + 1] = next;
+        }
+        let moves: [[T; 1usize]; 4usize] = ::core::array::from_fn(|j| ::core::array::from_fn(|
+            i|
+        self.ubar[j * 1usize + i]));
+        for j in 0..4usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
         }
         let model_finite = self.xbar.iter().all(|r| finite(r))
             && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
@@ -1286,7 +1309,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
                 self.qp.ub[j * 1usize + i] = hi[i];
             }
         }
-        Ok(())
+        Ok(cost)
     }
     /// The QP's point for the nominal moves: the moves and the smallest slacks that
     /// hold the soft rows (the violations).
@@ -1557,14 +1580,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
                 self.ubar[j * 1usize + i] = self.moves[src][i];
             }
         }
-        self.linearize_at(state, reference, params)?;
+        let mut merit = self.linearize_at(state, reference, params)?;
         let to_moves = |u: &[T; 4usize]| -> [[T; 1usize]; 4usize] {
             ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * 1usize + i]))
-        };
-        let mut merit = if false {
-            Self::objective(state, &to_moves(&self.ubar), reference, params)
-        } else {
-            <T as ::mpc_runtime::Real>::ZERO
         };
         let mut iterations = 0;
         let mut qp_iterations = 0;
@@ -1621,30 +1639,38 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
             let small = T::from_f64(1e-12)
                 * (<T as ::mpc_runtime::Real>::ONE + ::mpc_runtime::Real::abs(merit));
             let start = self.ubar;
+            let enough = |trial_merit: T, alpha: T| {
+                trial_merit <= merit - T::from_f64(1e-4) * alpha * predicted
+                    || predicted <= small
+            };
             let mut alpha = <T as ::mpc_runtime::Real>::ONE;
-            let mut trial = start;
-            let mut trial_merit = merit;
-            for _ in 0..30 {
-                for c in 0..4usize {
-                    trial[c] = start[c] + alpha * (self.z[c] - start[c]);
+            let mut trial: [T; 4usize] = ::core::array::from_fn(|c| self.z[c]);
+            self.ubar = trial;
+            let full = self.linearize_at(state, reference, params);
+            let mut trial_merit = full.unwrap_or(<T as ::mpc_runtime::Real>::INFINITY);
+            let mut linearised = full.is_ok();
+            if !enough(trial_merit, alpha) {
+                linearised = false;
+                for _ in 1..30 {
+                    alpha = alpha * T::from_f64(0.5);
+                    for c in 0..4usize {
+                        trial[c] = start[c] + alpha * (self.z[c] - start[c]);
+                    }
+                    trial_merit = Self::objective(
+                        state,
+                        &to_moves(&trial),
+                        reference,
+                        params,
+                    );
+                    if enough(trial_merit, alpha) {
+                        break;
+                    }
                 }
-                trial_merit = Self::objective(
-                    state,
-                    &to_moves(&trial),
-                    reference,
-                    params,
-                );
-                let enough = trial_merit
-                    <= merit - T::from_f64(1e-4) * alpha * predicted;
-                if enough || predicted <= small {
-                    break;
-                }
-                alpha = alpha * T::from_f64(0.5);
             }
             step_length = alpha;
             self.ubar = trial;
             merit = trial_merit;
-            if self.linearize_at(state, reference, params).is_err() {
+            if !linearised && self.linearize_at(state, reference, params).is_err() {
                 self.solver.restore_warm_start(&warm);
                 return Err(SolveError::ModelNonFinite);
             }
@@ -1663,14 +1689,23 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
                 );
             }
         }
-        let x0 = state.to_array();
-        let p = params.scalars();
-        let mut x = x0;
-        let mut states = [DoubleIntegratorState::from_array(x0); 20usize];
-        for k in 0..20usize {
-            x = DoubleIntegrator::step(&x, &self.moves[k.min(3usize)], &p);
-            states[k] = DoubleIntegratorState::from_array(x);
+        let projected = bound_projection != <T as ::mpc_runtime::Real>::ZERO || !false;
+        let mut states: [DoubleIntegratorState<T>; 20usize] = ::core::array::from_fn(|k| DoubleIntegratorState::from_array(
+            self.xbar[k + 1],
+        ));
+        if projected {
+            let p = params.scalars();
+            let mut x = state.to_array();
+            for k in 0..20usize {
+                x = DoubleIntegrator::step(&x, &self.moves[k.min(3usize)], &p);
+                states[k] = DoubleIntegratorState::from_array(x);
+            }
         }
+        let objective = if projected {
+            Self::objective(state, &self.moves, reference, params)
+        } else {
+            merit
+        };
         let slacks: [T; 0usize] = if false {
             let z0 = self.nominal_point();
             ::core::array::from_fn(|s| z0[4usize + s])
@@ -1687,7 +1722,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
             moves: self.moves.map(DoubleIntegratorInput::from_array),
             states,
             slacks,
-            objective: Self::objective(state, &self.moves, reference, params),
+            objective,
             iterations,
             qp_iterations,
             kkt_residual: kkt,

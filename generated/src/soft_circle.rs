@@ -499,18 +499,22 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
         Ok(())
     }
     /// Simulates and linearises the model along the nominal moves `self.ubar`,
-    /// evaluates the penalties, condenses, and sets the QP's bounds.
+    /// evaluates the penalties, condenses, and sets the QP's bounds; returns the
+    /// objective of the nominal moves, [`Self::objective`]'s sums in its order, from
+    /// the values the linearisation computes anyway (the SQP's line search needs no
+    /// other pass at a point it linearises).
     #[allow(clippy::all, unused_variables, unused_mut)]
     fn linearize_at(
         &mut self,
         state: &SoftCircleState<T>,
         reference: &SoftCircleReference<T>,
         params: &SoftCircleParams<T>,
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+    ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
         let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
         self.xbar[0] = state.to_array();
         for k in 0..12usize {
             let m = k.min(2usize);
@@ -518,9 +522,39 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
             let (next, jac) = SoftCircle::linearize(&self.xbar[k], &u, &p);
             self.jac[k] = jac;
             let (obs, obs_jac) = SoftCircle::observe(&next, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            let e = obs[1usize] - reference.track[k][1usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            let v = p[2usize] - obs[2usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(20.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(0.2) * v * v;
+            }
+            if k + 1 == 12usize {}
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             self.xbar[k + 1] = next;
+        }
+        let moves: [[T; 2usize]; 3usize] = ::core::array::from_fn(|j| ::core::array::from_fn(|
+            i|
+        self.ubar[j * 2usize + i]));
+        for j in 0..3usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+        }
+        for j in 0..3usize {
+            let e = moves[j][1usize] - uref[1usize];
+            let d = moves[j][1usize]
+                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
         }
         let model_finite = self.xbar.iter().all(|r| finite(r))
             && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
@@ -1130,7 +1164,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
             let r = 0usize + k;
             self.qp.lba[r] = p[2usize] - self.offset[r];
         }
-        Ok(())
+        Ok(cost)
     }
     /// The QP's point for the nominal moves: the moves and the smallest slacks that
     /// hold the soft rows (the violations).
@@ -1450,14 +1484,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
                 self.ubar[j * 2usize + i] = self.moves[src][i];
             }
         }
-        self.linearize_at(state, reference, params)?;
+        let mut merit = self.linearize_at(state, reference, params)?;
         let to_moves = |u: &[T; 6usize]| -> [[T; 2usize]; 3usize] {
             ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * 2usize + i]))
-        };
-        let mut merit = if true {
-            Self::objective(state, &to_moves(&self.ubar), reference, params)
-        } else {
-            <T as ::mpc_runtime::Real>::ZERO
         };
         let mut iterations = 0;
         let mut qp_iterations = 0;
@@ -1510,30 +1539,38 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
             let small = T::from_f64(1e-12)
                 * (<T as ::mpc_runtime::Real>::ONE + ::mpc_runtime::Real::abs(merit));
             let start = self.ubar;
+            let enough = |trial_merit: T, alpha: T| {
+                trial_merit <= merit - T::from_f64(1e-4) * alpha * predicted
+                    || predicted <= small
+            };
             let mut alpha = <T as ::mpc_runtime::Real>::ONE;
-            let mut trial = start;
-            let mut trial_merit = merit;
-            for _ in 0..30 {
-                for c in 0..6usize {
-                    trial[c] = start[c] + alpha * (self.z[c] - start[c]);
+            let mut trial: [T; 6usize] = ::core::array::from_fn(|c| self.z[c]);
+            self.ubar = trial;
+            let full = self.linearize_at(state, reference, params);
+            let mut trial_merit = full.unwrap_or(<T as ::mpc_runtime::Real>::INFINITY);
+            let mut linearised = full.is_ok();
+            if !enough(trial_merit, alpha) {
+                linearised = false;
+                for _ in 1..30 {
+                    alpha = alpha * T::from_f64(0.5);
+                    for c in 0..6usize {
+                        trial[c] = start[c] + alpha * (self.z[c] - start[c]);
+                    }
+                    trial_merit = Self::objective(
+                        state,
+                        &to_moves(&trial),
+                        reference,
+                        params,
+                    );
+                    if enough(trial_merit, alpha) {
+                        break;
+                    }
                 }
-                trial_merit = Self::objective(
-                    state,
-                    &to_moves(&trial),
-                    reference,
-                    params,
-                );
-                let enough = trial_merit
-                    <= merit - T::from_f64(1e-4) * alpha * predicted;
-                if enough || predicted <= small {
-                    break;
-                }
-                alpha = alpha * T::from_f64(0.5);
             }
             step_length = alpha;
             self.ubar = trial;
             merit = trial_merit;
-            if self.linearize_at(state, reference, params).is_err() {
+            if !linearised && self.linearize_at(state, reference, params).is_err() {
                 self.solver.restore_warm_start(&warm);
                 return Err(SolveError::ModelNonFinite);
             }
@@ -1552,14 +1589,23 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
                 );
             }
         }
-        let x0 = state.to_array();
-        let p = params.scalars();
-        let mut x = x0;
-        let mut states = [SoftCircleState::from_array(x0); 12usize];
-        for k in 0..12usize {
-            x = SoftCircle::step(&x, &self.moves[k.min(2usize)], &p);
-            states[k] = SoftCircleState::from_array(x);
+        let projected = bound_projection != <T as ::mpc_runtime::Real>::ZERO || !true;
+        let mut states: [SoftCircleState<T>; 12usize] = ::core::array::from_fn(|k| SoftCircleState::from_array(
+            self.xbar[k + 1],
+        ));
+        if projected {
+            let p = params.scalars();
+            let mut x = state.to_array();
+            for k in 0..12usize {
+                x = SoftCircle::step(&x, &self.moves[k.min(2usize)], &p);
+                states[k] = SoftCircleState::from_array(x);
+            }
         }
+        let objective = if projected {
+            Self::objective(state, &self.moves, reference, params)
+        } else {
+            merit
+        };
         let slacks: [T; 12usize] = if true {
             let z0 = self.nominal_point();
             ::core::array::from_fn(|s| z0[6usize + s])
@@ -1576,7 +1622,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
             moves: self.moves.map(SoftCircleInput::from_array),
             states,
             slacks,
-            objective: Self::objective(state, &self.moves, reference, params),
+            objective,
             iterations,
             qp_iterations,
             kkt_residual: kkt,

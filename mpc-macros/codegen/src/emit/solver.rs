@@ -678,7 +678,8 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
             let mut h = [#zero; #nh];
             let mut g = [#zero; #na];
             for e in #entries {
-                let (_, grad, hess) = #name::#fname(&next, &p, &e);
+                let (value, grad, hess) = #name::#fname(&next, &p, &e);
+                cost += value;
                 #clip
                 for i in 0..#nh { h[i] += hess[i]; }
                 for i in 0..#na { g[i] += grad[i]; }
@@ -1095,24 +1096,34 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
             }
 
             /// Simulates and linearises the model along the nominal moves `self.ubar`,
-            /// evaluates the penalties, condenses, and sets the QP's bounds.
+            /// evaluates the penalties, condenses, and sets the QP's bounds; returns the
+            /// objective of the nominal moves, [`Self::objective`]'s sums in its order, from
+            /// the values the linearisation computes anyway (the SQP's line search needs no
+            /// other pass at a point it linearises).
             #[allow(clippy::all, unused_variables, unused_mut)]
-            fn linearize_at(&mut self, state: &#state<T>, reference: &#reference<T>, params: &#params<T>) -> Result<(), #rt::mpc::SolveError> {
+            fn linearize_at(&mut self, state: &#state<T>, reference: &#reference<T>, params: &#params<T>) -> Result<T, #rt::mpc::SolveError> {
                 let finite = |v: &[T]| v.iter().all(|x| #real::is_finite(*x));
                 let p = params.scalars();
                 let uref = reference.input.to_array();
                 let uprev = reference.previous_input.to_array();
+                let mut cost = #zero;
                 self.xbar[0] = state.to_array();
                 for k in 0..#np {
                     let m = k.min(#last_move);
                     let u: [T; #nu] = ::core::array::from_fn(|i| self.ubar[m * #nu + i]);
                     #simulate
                     let (obs, obs_jac) = #name::observe(&next, &p);
+                    #stage_cost
+                    if k + 1 == #np {
+                        #terminal_cost
+                    }
                     self.obs[k] = obs;
                     self.obs_jac[k] = obs_jac;
                     #penalty_stage
                     self.xbar[k + 1] = next;
                 }
+                let moves: [[T; #nu]; #nc] = ::core::array::from_fn(|j| ::core::array::from_fn(|i| self.ubar[j * #nu + i]));
+                #move_cost
                 let model_finite = self.xbar.iter().all(|r| finite(r))
                     && self.jac.iter().all(|r| finite(r))
                     && self.obs.iter().all(|r| finite(r))
@@ -1126,7 +1137,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 let mut lo = [-#inf; #nu];
                 let mut hi = [#inf; #nu];
                 #bounds
-                Ok(())
+                Ok(cost)
             }
 
             /// The QP's point for the nominal moves: the moves and the smallest slacks that
@@ -1286,11 +1297,10 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                         self.ubar[j * #nu + i] = self.moves[src][i];
                     }
                 }
-                self.linearize_at(state, reference, params)?;
+                let mut merit = self.linearize_at(state, reference, params)?;
                 let to_moves = |u: &[T; #nuc]| -> [[T; #nu]; #nc] {
                     ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * #nu + i]))
                 };
-                let mut merit = if #line_search { Self::objective(state, &to_moves(&self.ubar), reference, params) } else { #zero };
                 let mut iterations = 0;
                 let mut qp_iterations = 0;
                 let mut qp_operations = 0;
@@ -1343,24 +1353,36 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                     let predicted = self.qp.objective(&z0) - qp_objective;
                     let small = T::from_f64(1e-12) * (<T as #real>::ONE + #real::abs(merit));
                     let start = self.ubar;
+                    let enough = |trial_merit: T, alpha: T| {
+                        trial_merit <= merit - T::from_f64(1e-4) * alpha * predicted || predicted <= small
+                    };
+                    // The full step is linearised at once: its objective comes with the
+                    // linearisation, which the next iteration needs when the step is taken
+                    // (the common case).
                     let mut alpha = <T as #real>::ONE;
-                    let mut trial = start;
-                    let mut trial_merit = merit;
-                    for _ in 0..30 {
-                        for c in 0..#nuc {
-                            trial[c] = start[c] + alpha * (self.z[c] - start[c]);
+                    let mut trial: [T; #nuc] = ::core::array::from_fn(|c| self.z[c]);
+                    self.ubar = trial;
+                    let full = self.linearize_at(state, reference, params);
+                    let mut trial_merit = full.unwrap_or(#inf);
+                    let mut linearised = full.is_ok();
+                    if !enough(trial_merit, alpha) {
+                        // Backtracking on the objective alone, 29 halvings at most.
+                        linearised = false;
+                        for _ in 1..30 {
+                            alpha = alpha * T::from_f64(0.5);
+                            for c in 0..#nuc {
+                                trial[c] = start[c] + alpha * (self.z[c] - start[c]);
+                            }
+                            trial_merit = Self::objective(state, &to_moves(&trial), reference, params);
+                            if enough(trial_merit, alpha) {
+                                break;
+                            }
                         }
-                        trial_merit = Self::objective(state, &to_moves(&trial), reference, params);
-                        let enough = trial_merit <= merit - T::from_f64(1e-4) * alpha * predicted;
-                        if enough || predicted <= small {
-                            break;
-                        }
-                        alpha = alpha * T::from_f64(0.5);
                     }
                     step_length = alpha;
                     self.ubar = trial;
                     merit = trial_merit;
-                    if self.linearize_at(state, reference, params).is_err() {
+                    if !linearised && self.linearize_at(state, reference, params).is_err() {
                         // The point's linearisation is lost: report it, and leave the
                         // controller as it was before this step.
                         self.solver.restore_warm_start(&warm);
@@ -1377,14 +1399,19 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                         bound_projection = #real::max(bound_projection, #real::abs(self.moves[j][i] - self.ubar[v]));
                     }
                 }
-                let x0 = state.to_array();
-                let p = params.scalars();
-                let mut x = x0;
-                let mut states = [#state::from_array(x0); #np];
-                for k in 0..#np {
-                    x = #name::step(&x, &self.moves[k.min(#last_move)], &p);
-                    states[k] = #state::from_array(x);
+                // The linearisation's trajectory and objective are the answer's, unless the
+                // projection moved it.
+                let projected = bound_projection != #zero || !#line_search;
+                let mut states: [#state<T>; #np] = ::core::array::from_fn(|k| #state::from_array(self.xbar[k + 1]));
+                if projected {
+                    let p = params.scalars();
+                    let mut x = state.to_array();
+                    for k in 0..#np {
+                        x = #name::step(&x, &self.moves[k.min(#last_move)], &p);
+                        states[k] = #state::from_array(x);
+                    }
                 }
+                let objective = if projected { Self::objective(state, &self.moves, reference, params) } else { merit };
                 let slacks: [T; #nsoft] = if #line_search {
                     let z0 = self.nominal_point();
                     ::core::array::from_fn(|s| z0[#nuc + s])
@@ -1397,7 +1424,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                     moves: self.moves.map(#input::from_array),
                     states,
                     slacks,
-                    objective: Self::objective(state, &self.moves, reference, params),
+                    objective,
                     iterations,
                     qp_iterations,
                     kkt_residual: kkt,
