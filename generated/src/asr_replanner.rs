@@ -255,98 +255,101 @@ impl AsrReplanner {
         let t38: S = ::mpc_runtime::Scalar::sqrt(t37);
         let t39: S = t35 + t38;
         let t40: S = ::mpc_runtime::Scalar::powi(t39, 2i32);
-        let t42: S = t40 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t43: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t42;
-        let t44: S = t25 / t43;
-        let t52: S = t26 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t53: S = t34 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t54: S = t52 / t53;
-        let t55: S = t35 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t56: S = t54 * t55;
-        let t57: S = t38 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t58: S = t56 / t57;
-        let t59: S = t54 + t58;
-        let t60: S = t39 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t61: S = t59 * t60;
-        let t62: S = t61 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t63: S = t44 * t62;
-        let t64: S = -t63;
-        let t65: S = t64 / t43;
-        let t66: S = t28 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t67: S = t66 / t53;
-        let t68: S = t55 * t67;
-        let t69: S = t68 / t57;
-        let t70: S = t67 + t69;
-        let t71: S = t60 * t70;
-        let t72: S = t71 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t73: S = t44 * t72;
-        let t74: S = -t73;
-        let t75: S = t74 / t43;
-        let t79: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t54;
-        let t80: S = t54 * t79;
-        let t81: S = <S as ::mpc_runtime::Scalar>::constant(2.0) - t80;
-        let t82: S = t81 / t53;
-        let t83: S = t55 * t82;
-        let t84: S = t80 + t83;
-        let t85: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t58;
-        let t86: S = t58 * t85;
-        let t87: S = t84 - t86;
-        let t88: S = t87 / t57;
-        let t89: S = t82 + t88;
-        let t90: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t59;
-        let t91: S = t60 * t89;
-        let t92: S = t59 * t90;
-        let t93: S = t91 + t92;
-        let t94: S = t93 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t95: S = t62 * t65;
-        let t96: S = t44 * t94;
-        let t97: S = t95 + t96;
-        let t98: S = -t97;
-        let t99: S = t98 - t95;
-        let t100: S = t99 / t43;
-        let t101: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t67;
-        let t107: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t69;
-        let t112: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t70;
-        let t117: S = t62 * t75;
-        let t121: S = t65 * t72;
-        let t124: S = t67 * t79;
-        let t125: S = -t124;
-        let t126: S = t125 / t53;
-        let t127: S = t55 * t126;
-        let t128: S = t124 + t127;
-        let t129: S = t69 * t85;
-        let t130: S = t128 - t129;
-        let t131: S = t130 / t57;
-        let t132: S = t126 + t131;
-        let t133: S = t70 * t90;
-        let t134: S = t60 * t132;
-        let t135: S = t133 + t134;
-        let t136: S = t135 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t137: S = t44 * t136;
-        let t138: S = t121 + t137;
-        let t139: S = -t138;
-        let t140: S = t139 - t117;
-        let t141: S = t140 / t43;
-        let t142: S = t67 * t101;
-        let t143: S = <S as ::mpc_runtime::Scalar>::constant(2.0) - t142;
-        let t144: S = t143 / t53;
-        let t145: S = t55 * t144;
-        let t146: S = t142 + t145;
-        let t147: S = t69 * t107;
-        let t148: S = t146 - t147;
-        let t149: S = t148 / t57;
-        let t150: S = t144 + t149;
-        let t151: S = t70 * t112;
-        let t152: S = t60 * t150;
-        let t153: S = t151 + t152;
-        let t154: S = t153 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t155: S = t72 * t75;
-        let t156: S = t44 * t154;
-        let t157: S = t155 + t156;
-        let t158: S = -t157;
-        let t159: S = t158 - t155;
-        let t160: S = t159 / t43;
-        (t44, [t65, t75], [t100, t141, t160])
+        let t43: S = t40 * <S as ::mpc_runtime::Scalar>::constant(0.25);
+        let t44: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t43;
+        let t44_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t44;
+        let t45: S = t25 * t44_inv;
+        let t53: S = t26 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t54: S = t34 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t54_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t54;
+        let t55: S = t53 * t54_inv;
+        let t56: S = t35 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t57: S = t55 * t56;
+        let t58: S = t38 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t58_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t58;
+        let t59: S = t57 * t58_inv;
+        let t60: S = t55 + t59;
+        let t61: S = t39 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t62: S = t60 * t61;
+        let t63: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t62;
+        let t64: S = t45 * t63;
+        let t65: S = -t64;
+        let t66: S = t65 * t44_inv;
+        let t67: S = t28 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t68: S = t67 * t54_inv;
+        let t69: S = t56 * t68;
+        let t70: S = t69 * t58_inv;
+        let t71: S = t68 + t70;
+        let t72: S = t61 * t71;
+        let t73: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t72;
+        let t74: S = t45 * t73;
+        let t75: S = -t74;
+        let t76: S = t75 * t44_inv;
+        let t80: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t55;
+        let t81: S = t55 * t80;
+        let t82: S = <S as ::mpc_runtime::Scalar>::constant(2.0) - t81;
+        let t83: S = t82 * t54_inv;
+        let t84: S = t56 * t83;
+        let t85: S = t81 + t84;
+        let t86: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t59;
+        let t87: S = t59 * t86;
+        let t88: S = t85 - t87;
+        let t89: S = t88 * t58_inv;
+        let t90: S = t83 + t89;
+        let t91: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t60;
+        let t92: S = t61 * t90;
+        let t93: S = t60 * t91;
+        let t94: S = t92 + t93;
+        let t95: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t94;
+        let t96: S = t63 * t66;
+        let t97: S = t45 * t95;
+        let t98: S = t96 + t97;
+        let t99: S = -t98;
+        let t100: S = t99 - t96;
+        let t101: S = t100 * t44_inv;
+        let t102: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t68;
+        let t108: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t70;
+        let t113: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t71;
+        let t118: S = t63 * t76;
+        let t122: S = t66 * t73;
+        let t125: S = t68 * t80;
+        let t126: S = -t125;
+        let t127: S = t126 * t54_inv;
+        let t128: S = t56 * t127;
+        let t129: S = t125 + t128;
+        let t130: S = t70 * t86;
+        let t131: S = t129 - t130;
+        let t132: S = t131 * t58_inv;
+        let t133: S = t127 + t132;
+        let t134: S = t71 * t91;
+        let t135: S = t61 * t133;
+        let t136: S = t134 + t135;
+        let t137: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t136;
+        let t138: S = t45 * t137;
+        let t139: S = t122 + t138;
+        let t140: S = -t139;
+        let t141: S = t140 - t118;
+        let t142: S = t141 * t44_inv;
+        let t143: S = t68 * t102;
+        let t144: S = <S as ::mpc_runtime::Scalar>::constant(2.0) - t143;
+        let t145: S = t144 * t54_inv;
+        let t146: S = t56 * t145;
+        let t147: S = t143 + t146;
+        let t148: S = t70 * t108;
+        let t149: S = t147 - t148;
+        let t150: S = t149 * t58_inv;
+        let t151: S = t145 + t150;
+        let t152: S = t71 * t113;
+        let t153: S = t61 * t151;
+        let t154: S = t152 + t153;
+        let t155: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t154;
+        let t156: S = t73 * t76;
+        let t157: S = t45 * t155;
+        let t158: S = t156 + t157;
+        let t159: S = -t158;
+        let t160: S = t159 - t156;
+        let t161: S = t160 * t44_inv;
+        (t45, [t66, t76], [t101, t142, t161])
     }
     ///Penalty 0's value alone (what the objective sums).
     #[allow(unused_variables, clippy::all)]
@@ -377,10 +380,10 @@ impl AsrReplanner {
         let t38: S = ::mpc_runtime::Scalar::sqrt(t37);
         let t39: S = t35 + t38;
         let t40: S = ::mpc_runtime::Scalar::powi(t39, 2i32);
-        let t42: S = t40 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t43: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t42;
-        let t44: S = t25 / t43;
-        t44
+        let t43: S = t40 * <S as ::mpc_runtime::Scalar>::constant(0.25);
+        let t44: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t43;
+        let t45: S = t25 / t44;
+        t45
     }
     ///Penalty 0's gradient alone (what the objective's gradient sums).
     #[allow(unused_variables, clippy::all)]
@@ -411,34 +414,37 @@ impl AsrReplanner {
         let t38: S = ::mpc_runtime::Scalar::sqrt(t37);
         let t39: S = t35 + t38;
         let t40: S = ::mpc_runtime::Scalar::powi(t39, 2i32);
-        let t42: S = t40 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t43: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t42;
-        let t44: S = t25 / t43;
-        let t52: S = t26 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t53: S = t34 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t54: S = t52 / t53;
-        let t55: S = t35 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t56: S = t54 * t55;
-        let t57: S = t38 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t58: S = t56 / t57;
-        let t59: S = t54 + t58;
-        let t60: S = t39 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t61: S = t59 * t60;
-        let t62: S = t61 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t63: S = t44 * t62;
-        let t64: S = -t63;
-        let t65: S = t64 / t43;
-        let t66: S = t28 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t67: S = t66 / t53;
-        let t68: S = t55 * t67;
-        let t69: S = t68 / t57;
-        let t70: S = t67 + t69;
-        let t71: S = t60 * t70;
-        let t72: S = t71 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t73: S = t44 * t72;
-        let t74: S = -t73;
-        let t75: S = t74 / t43;
-        [t65, t75]
+        let t43: S = t40 * <S as ::mpc_runtime::Scalar>::constant(0.25);
+        let t44: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t43;
+        let t44_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t44;
+        let t45: S = t25 * t44_inv;
+        let t53: S = t26 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t54: S = t34 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t54_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t54;
+        let t55: S = t53 * t54_inv;
+        let t56: S = t35 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t57: S = t55 * t56;
+        let t58: S = t38 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t58_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t58;
+        let t59: S = t57 * t58_inv;
+        let t60: S = t55 + t59;
+        let t61: S = t39 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t62: S = t60 * t61;
+        let t63: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t62;
+        let t64: S = t45 * t63;
+        let t65: S = -t64;
+        let t66: S = t65 * t44_inv;
+        let t67: S = t28 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t68: S = t67 * t54_inv;
+        let t69: S = t56 * t68;
+        let t70: S = t69 * t58_inv;
+        let t71: S = t68 + t70;
+        let t72: S = t61 * t71;
+        let t73: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t72;
+        let t74: S = t45 * t73;
+        let t75: S = -t74;
+        let t76: S = t75 * t44_inv;
+        [t66, t76]
     }
     ///The declared continuous dynamics: `x' = f(x, u, p)`.
     #[allow(unused_variables, clippy::all)]
@@ -522,14 +528,14 @@ impl AsrReplanner {
         let t18: S = t1 + t17;
         let t19: S = t3 * <S as ::mpc_runtime::Scalar>::constant(0.05);
         let t20: S = t2 + t19;
-        let t47: S = -t11;
-        let t48: S = t4 * t47;
-        let t49: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t48;
-        let t50: S = t9 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t76: S = -t8;
-        let t77: S = t4 * t76;
-        let t78: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t77;
-        ([t16, t18, t20], [t49, t50, t78, t49])
+        let t48: S = -t11;
+        let t49: S = t4 * t48;
+        let t50: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t49;
+        let t51: S = t9 * <S as ::mpc_runtime::Scalar>::constant(0.05);
+        let t77: S = -t8;
+        let t78: S = t4 * t77;
+        let t79: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t78;
+        ([t16, t18, t20], [t50, t51, t79, t50])
     }
     ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
     #[allow(unused_variables, clippy::all)]
@@ -627,7 +633,7 @@ impl AsrReplanner {
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
     /// derivatives, condensing) and one prediction, counted in the macro; an SQP
     /// iteration repeats it.
-    pub const GENERATED_OPERATIONS: usize = 3888usize;
+    pub const GENERATED_OPERATIONS: usize = 3933usize;
     /// Whether the condensing code is unrolled over the stages (else a loop).
     pub const UNROLLED: bool = true;
 }
@@ -708,18 +714,24 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
         reference: &AsrReplannerReference<T>,
         params: &AsrReplannerParams<T>,
     ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let finite = |v: &[T]| {
+            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+        };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..15usize {
             let m = k.min(1usize);
             let u: [T; 1usize] = ::core::array::from_fn(|i| self.ubar[m * 1usize + i]);
             let (next, jac) = AsrReplanner::linearize(&self.xbar[k], &u, &p);
+            finite_model = finite_model & finite(&jac);
             self.jac[k] = jac;
             let (obs, obs_jac) = AsrReplanner::observe(&next, &p);
+            finite_model = finite_model & finite(&next) & finite(&obs)
+                & finite(&obs_jac);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
@@ -741,6 +753,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
                     g[i] += grad[i];
                 }
             }
+            finite_model = finite_model & finite(&h) & finite(&g);
             self.pen0_h[k] = h;
             self.pen0_g[k] = g;
             self.xbar[k + 1] = next;
@@ -756,12 +769,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
                 += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
                     + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
         }
-        let model_finite = self.xbar.iter().all(|r| finite(r))
-            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
-            && self.obs_jac.iter().all(|r| finite(r))
-            && self.pen0_h.iter().all(|r| finite(r))
-            && self.pen0_g.iter().all(|r| finite(r));
-        if !model_finite {
+        if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         {
@@ -3081,10 +3089,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
         params: &AsrReplannerParams<T>,
     ) -> Result<[T; 2usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let finite = |v: &[T]| {
+            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+        };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
+        let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..15usize {
             let (next, jac) = AsrReplanner::linearize(
@@ -3094,6 +3105,8 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
             );
             self.jac[k] = jac;
             let (obs, obs_jac) = AsrReplanner::observe(&next, &p);
+            finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                & finite(&obs_jac);
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
@@ -3103,14 +3116,11 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
                     g[i] += grad[i];
                 }
             }
+            finite_model = finite_model & finite(&g);
             self.pen0_g[k] = g;
             self.xbar[k + 1] = next;
         }
-        let model_finite = self.xbar.iter().all(|r| finite(r))
-            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
-            && self.obs_jac.iter().all(|r| finite(r))
-            && self.pen0_g.iter().all(|r| finite(r));
-        if !model_finite {
+        if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 2usize];

@@ -4431,18 +4431,24 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
         reference: &AsrTrackerRtiReference<T>,
         params: &AsrTrackerRtiParams<T>,
     ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let finite = |v: &[T]| {
+            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+        };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..20usize {
             let m = k.min(1usize);
             let u: [T; 4usize] = ::core::array::from_fn(|i| self.ubar[m * 4usize + i]);
             let (next, jac) = AsrTrackerRti::linearize(&self.xbar[k], &u, &p);
+            finite_model = finite_model & finite(&jac);
             self.jac[k] = jac;
             let (obs, obs_jac) = AsrTrackerRti::observe(&next, &p);
+            finite_model = finite_model & finite(&next) & finite(&obs)
+                & finite(&obs_jac);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
@@ -4513,10 +4519,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
                 += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
                     + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
         }
-        let model_finite = self.xbar.iter().all(|r| finite(r))
-            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
-            && self.obs_jac.iter().all(|r| finite(r));
-        if !model_finite {
+        if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         {
@@ -6542,10 +6545,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
         params: &AsrTrackerRtiParams<T>,
     ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let finite = |v: &[T]| {
+            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+        };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
+        let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..20usize {
             let (next, jac) = AsrTrackerRti::linearize(
@@ -6555,14 +6561,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
             );
             self.jac[k] = jac;
             let (obs, obs_jac) = AsrTrackerRti::observe(&next, &p);
+            finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                & finite(&obs_jac);
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             self.xbar[k + 1] = next;
         }
-        let model_finite = self.xbar.iter().all(|r| finite(r))
-            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
-            && self.obs_jac.iter().all(|r| finite(r));
-        if !model_finite {
+        if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 8usize];

@@ -201,8 +201,8 @@ impl Bicycle {
         let t9: S = t3 * t8;
         let t10: S = ::mpc_runtime::Scalar::tan(t5);
         let t11: S = t3 * t10;
-        let t13: S = t11 / <S as ::mpc_runtime::Scalar>::constant(0.5);
-        [t7, t9, t13, t4]
+        let t14: S = t11 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        [t7, t9, t14, t4]
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
     #[allow(unused_variables, clippy::all)]
@@ -223,49 +223,49 @@ impl Bicycle {
         let t9: S = t3 * t8;
         let t10: S = ::mpc_runtime::Scalar::tan(t5);
         let t11: S = t3 * t10;
-        let t13: S = t11 / <S as ::mpc_runtime::Scalar>::constant(0.5);
-        let t19: S = t13 * <S as ::mpc_runtime::Scalar>::constant(0.025);
-        let t20: S = t2 + t19;
-        let t21: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.025);
-        let t22: S = t3 + t21;
-        let t23: S = ::mpc_runtime::Scalar::cos(t20);
-        let t24: S = t22 * t23;
-        let t25: S = ::mpc_runtime::Scalar::sin(t20);
-        let t26: S = t22 * t25;
-        let t27: S = t10 * t22;
-        let t28: S = t27 / <S as ::mpc_runtime::Scalar>::constant(0.5);
-        let t33: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t28;
-        let t34: S = t2 + t33;
-        let t35: S = ::mpc_runtime::Scalar::cos(t34);
-        let t36: S = t22 * t35;
-        let t37: S = ::mpc_runtime::Scalar::sin(t34);
-        let t38: S = t22 * t37;
-        let t44: S = t28 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t45: S = t2 + t44;
-        let t46: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t47: S = t3 + t46;
-        let t48: S = ::mpc_runtime::Scalar::cos(t45);
-        let t49: S = t47 * t48;
-        let t50: S = ::mpc_runtime::Scalar::sin(t45);
-        let t51: S = t47 * t50;
-        let t52: S = t10 * t47;
-        let t53: S = t52 / <S as ::mpc_runtime::Scalar>::constant(0.5);
-        let t54: S = t24 + t36;
-        let t56: S = t54 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t14: S = t11 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t20: S = t14 * <S as ::mpc_runtime::Scalar>::constant(0.025);
+        let t21: S = t2 + t20;
+        let t22: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.025);
+        let t23: S = t3 + t22;
+        let t24: S = ::mpc_runtime::Scalar::cos(t21);
+        let t25: S = t23 * t24;
+        let t26: S = ::mpc_runtime::Scalar::sin(t21);
+        let t27: S = t23 * t26;
+        let t28: S = t10 * t23;
+        let t29: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t28;
+        let t34: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t29;
+        let t35: S = t2 + t34;
+        let t36: S = ::mpc_runtime::Scalar::cos(t35);
+        let t37: S = t23 * t36;
+        let t38: S = ::mpc_runtime::Scalar::sin(t35);
+        let t39: S = t23 * t38;
+        let t45: S = t29 * <S as ::mpc_runtime::Scalar>::constant(0.05);
+        let t46: S = t2 + t45;
+        let t47: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.05);
+        let t48: S = t3 + t47;
+        let t49: S = ::mpc_runtime::Scalar::cos(t46);
+        let t50: S = t48 * t49;
+        let t51: S = ::mpc_runtime::Scalar::sin(t46);
+        let t52: S = t48 * t51;
+        let t53: S = t10 * t48;
+        let t54: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t53;
+        let t55: S = t25 + t37;
+        let t56: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t55;
         let t57: S = t7 + t56;
-        let t58: S = t49 + t57;
+        let t58: S = t50 + t57;
         let t60: S = t58 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333);
         let t61: S = t0 + t60;
-        let t62: S = t26 + t38;
+        let t62: S = t27 + t39;
         let t63: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t62;
         let t64: S = t9 + t63;
-        let t65: S = t51 + t64;
+        let t65: S = t52 + t64;
         let t66: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t65;
         let t67: S = t1 + t66;
-        let t68: S = t28 + t28;
+        let t68: S = t29 + t29;
         let t69: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t68;
-        let t70: S = t13 + t69;
-        let t71: S = t53 + t70;
+        let t70: S = t14 + t69;
+        let t71: S = t54 + t70;
         let t72: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t71;
         let t73: S = t2 + t72;
         let t74: S = t4 + t4;
@@ -279,16 +279,16 @@ impl Bicycle {
         let t82: S = ::mpc_runtime::Scalar::sin(t73);
         let t83: S = t79 * t82;
         let t84: S = t10 * t79;
-        let t85: S = t84 / <S as ::mpc_runtime::Scalar>::constant(0.5);
+        let t85: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t84;
         let t90: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t85;
         let t91: S = t73 + t90;
-        let t92: S = t21 + t79;
+        let t92: S = t22 + t79;
         let t93: S = ::mpc_runtime::Scalar::cos(t91);
         let t94: S = t92 * t93;
         let t95: S = ::mpc_runtime::Scalar::sin(t91);
         let t96: S = t92 * t95;
         let t97: S = t10 * t92;
-        let t98: S = t97 / <S as ::mpc_runtime::Scalar>::constant(0.5);
+        let t98: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t97;
         let t103: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t98;
         let t104: S = t73 + t103;
         let t105: S = ::mpc_runtime::Scalar::cos(t104);
@@ -297,13 +297,13 @@ impl Bicycle {
         let t108: S = t92 * t107;
         let t113: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t98;
         let t114: S = t73 + t113;
-        let t115: S = t46 + t79;
+        let t115: S = t47 + t79;
         let t116: S = ::mpc_runtime::Scalar::cos(t114);
         let t117: S = t115 * t116;
         let t118: S = ::mpc_runtime::Scalar::sin(t114);
         let t119: S = t115 * t118;
         let t120: S = t10 * t115;
-        let t121: S = t120 / <S as ::mpc_runtime::Scalar>::constant(0.5);
+        let t121: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t120;
         let t122: S = t94 + t106;
         let t123: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t122;
         let t124: S = t81 + t123;
@@ -355,49 +355,49 @@ impl Bicycle {
         let t9: S = t3 * t8;
         let t10: S = ::mpc_runtime::Scalar::tan(t5);
         let t11: S = t3 * t10;
-        let t13: S = t11 / <S as ::mpc_runtime::Scalar>::constant(0.5);
-        let t19: S = t13 * <S as ::mpc_runtime::Scalar>::constant(0.025);
-        let t20: S = t2 + t19;
-        let t21: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.025);
-        let t22: S = t3 + t21;
-        let t23: S = ::mpc_runtime::Scalar::cos(t20);
-        let t24: S = t22 * t23;
-        let t25: S = ::mpc_runtime::Scalar::sin(t20);
-        let t26: S = t22 * t25;
-        let t27: S = t10 * t22;
-        let t28: S = t27 / <S as ::mpc_runtime::Scalar>::constant(0.5);
-        let t33: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t28;
-        let t34: S = t2 + t33;
-        let t35: S = ::mpc_runtime::Scalar::cos(t34);
-        let t36: S = t22 * t35;
-        let t37: S = ::mpc_runtime::Scalar::sin(t34);
-        let t38: S = t22 * t37;
-        let t44: S = t28 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t45: S = t2 + t44;
-        let t46: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t47: S = t3 + t46;
-        let t48: S = ::mpc_runtime::Scalar::cos(t45);
-        let t49: S = t47 * t48;
-        let t50: S = ::mpc_runtime::Scalar::sin(t45);
-        let t51: S = t47 * t50;
-        let t52: S = t10 * t47;
-        let t53: S = t52 / <S as ::mpc_runtime::Scalar>::constant(0.5);
-        let t54: S = t24 + t36;
-        let t56: S = t54 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t14: S = t11 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t20: S = t14 * <S as ::mpc_runtime::Scalar>::constant(0.025);
+        let t21: S = t2 + t20;
+        let t22: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.025);
+        let t23: S = t3 + t22;
+        let t24: S = ::mpc_runtime::Scalar::cos(t21);
+        let t25: S = t23 * t24;
+        let t26: S = ::mpc_runtime::Scalar::sin(t21);
+        let t27: S = t23 * t26;
+        let t28: S = t10 * t23;
+        let t29: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t28;
+        let t34: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t29;
+        let t35: S = t2 + t34;
+        let t36: S = ::mpc_runtime::Scalar::cos(t35);
+        let t37: S = t23 * t36;
+        let t38: S = ::mpc_runtime::Scalar::sin(t35);
+        let t39: S = t23 * t38;
+        let t45: S = t29 * <S as ::mpc_runtime::Scalar>::constant(0.05);
+        let t46: S = t2 + t45;
+        let t47: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.05);
+        let t48: S = t3 + t47;
+        let t49: S = ::mpc_runtime::Scalar::cos(t46);
+        let t50: S = t48 * t49;
+        let t51: S = ::mpc_runtime::Scalar::sin(t46);
+        let t52: S = t48 * t51;
+        let t53: S = t10 * t48;
+        let t54: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t53;
+        let t55: S = t25 + t37;
+        let t56: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t55;
         let t57: S = t7 + t56;
-        let t58: S = t49 + t57;
+        let t58: S = t50 + t57;
         let t60: S = t58 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333);
         let t61: S = t0 + t60;
-        let t62: S = t26 + t38;
+        let t62: S = t27 + t39;
         let t63: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t62;
         let t64: S = t9 + t63;
-        let t65: S = t51 + t64;
+        let t65: S = t52 + t64;
         let t66: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t65;
         let t67: S = t1 + t66;
-        let t68: S = t28 + t28;
+        let t68: S = t29 + t29;
         let t69: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t68;
-        let t70: S = t13 + t69;
-        let t71: S = t53 + t70;
+        let t70: S = t14 + t69;
+        let t71: S = t54 + t70;
         let t72: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t71;
         let t73: S = t2 + t72;
         let t74: S = t4 + t4;
@@ -411,16 +411,16 @@ impl Bicycle {
         let t82: S = ::mpc_runtime::Scalar::sin(t73);
         let t83: S = t79 * t82;
         let t84: S = t10 * t79;
-        let t85: S = t84 / <S as ::mpc_runtime::Scalar>::constant(0.5);
+        let t85: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t84;
         let t90: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t85;
         let t91: S = t73 + t90;
-        let t92: S = t21 + t79;
+        let t92: S = t22 + t79;
         let t93: S = ::mpc_runtime::Scalar::cos(t91);
         let t94: S = t92 * t93;
         let t95: S = ::mpc_runtime::Scalar::sin(t91);
         let t96: S = t92 * t95;
         let t97: S = t10 * t92;
-        let t98: S = t97 / <S as ::mpc_runtime::Scalar>::constant(0.5);
+        let t98: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t97;
         let t103: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t98;
         let t104: S = t73 + t103;
         let t105: S = ::mpc_runtime::Scalar::cos(t104);
@@ -429,13 +429,13 @@ impl Bicycle {
         let t108: S = t92 * t107;
         let t113: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t98;
         let t114: S = t73 + t113;
-        let t115: S = t46 + t79;
+        let t115: S = t47 + t79;
         let t116: S = ::mpc_runtime::Scalar::cos(t114);
         let t117: S = t115 * t116;
         let t118: S = ::mpc_runtime::Scalar::sin(t114);
         let t119: S = t115 * t118;
         let t120: S = t10 * t115;
-        let t121: S = t120 / <S as ::mpc_runtime::Scalar>::constant(0.5);
+        let t121: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t120;
         let t122: S = t94 + t106;
         let t123: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t122;
         let t124: S = t81 + t123;
@@ -460,12 +460,12 @@ impl Bicycle {
         let t140: S = t78 + t79;
         let t143: S = -t8;
         let t144: S = t3 * t143;
-        let t146: S = -t25;
-        let t147: S = t22 * t146;
-        let t149: S = -t37;
-        let t150: S = t22 * t149;
-        let t152: S = -t50;
-        let t153: S = t47 * t152;
+        let t146: S = -t26;
+        let t147: S = t23 * t146;
+        let t149: S = -t38;
+        let t150: S = t23 * t149;
+        let t152: S = -t51;
+        let t153: S = t48 * t152;
         let t154: S = t147 + t150;
         let t155: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t154;
         let t156: S = t144 + t155;
@@ -488,27 +488,27 @@ impl Bicycle {
             * t179;
         let t181: S = t158 + t180;
         let t182: S = t60 + t126;
-        let t183: S = t10 / <S as ::mpc_runtime::Scalar>::constant(0.5);
+        let t183: S = t10 * <S as ::mpc_runtime::Scalar>::constant(2.0);
         let t186: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t183;
         let t187: S = t146 * t186;
-        let t188: S = t22 * t187;
-        let t189: S = t23 + t188;
-        let t190: S = t23 * t186;
-        let t191: S = t22 * t190;
-        let t192: S = t25 + t191;
+        let t188: S = t23 * t187;
+        let t189: S = t24 + t188;
+        let t190: S = t24 * t186;
+        let t191: S = t23 * t190;
+        let t192: S = t26 + t191;
         let t195: S = t149 * t186;
-        let t196: S = t22 * t195;
-        let t197: S = t35 + t196;
-        let t198: S = t35 * t186;
-        let t199: S = t22 * t198;
-        let t200: S = t37 + t199;
+        let t196: S = t23 * t195;
+        let t197: S = t36 + t196;
+        let t198: S = t36 * t186;
+        let t199: S = t23 * t198;
+        let t200: S = t38 + t199;
         let t203: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t183;
         let t204: S = t152 * t203;
-        let t205: S = t47 * t204;
-        let t206: S = t48 + t205;
-        let t207: S = t48 * t203;
-        let t208: S = t47 * t207;
-        let t209: S = t50 + t208;
+        let t205: S = t48 * t204;
+        let t206: S = t49 + t205;
+        let t207: S = t49 * t203;
+        let t208: S = t48 * t207;
+        let t209: S = t51 + t208;
         let t210: S = t189 + t197;
         let t211: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t210;
         let t212: S = t6 + t211;
@@ -568,30 +568,30 @@ impl Bicycle {
             * t272;
         let t274: S = t219 + t273;
         let t275: S = t224 + t224;
-        let t276: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t23;
-        let t277: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t25;
+        let t276: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t24;
+        let t277: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t26;
         let t278: S = t10 * <S as ::mpc_runtime::Scalar>::constant(0.025);
-        let t279: S = t278 / <S as ::mpc_runtime::Scalar>::constant(0.5);
+        let t279: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t278;
         let t282: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t279;
         let t283: S = t149 * t282;
-        let t284: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t35;
-        let t285: S = t22 * t283;
+        let t284: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t36;
+        let t285: S = t23 * t283;
         let t286: S = t284 + t285;
-        let t287: S = t35 * t282;
-        let t288: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t37;
-        let t289: S = t22 * t287;
+        let t287: S = t36 * t282;
+        let t288: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t38;
+        let t289: S = t23 * t287;
         let t290: S = t288 + t289;
         let t293: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t279;
         let t294: S = t152 * t293;
-        let t295: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t48;
-        let t296: S = t47 * t294;
+        let t295: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t49;
+        let t296: S = t48 * t294;
         let t297: S = t295 + t296;
-        let t298: S = t48 * t293;
-        let t299: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t50;
-        let t300: S = t47 * t298;
+        let t298: S = t49 * t293;
+        let t299: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t51;
+        let t300: S = t48 * t298;
         let t301: S = t299 + t300;
         let t302: S = t10 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t303: S = t302 / <S as ::mpc_runtime::Scalar>::constant(0.5);
+        let t303: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t302;
         let t304: S = t276 + t286;
         let t305: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t304;
         let t306: S = t297 + t305;
@@ -626,7 +626,7 @@ impl Bicycle {
         let t340: S = t92 * t338;
         let t341: S = t339 + t340;
         let t342: S = t10 * <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001);
-        let t343: S = t342 / <S as ::mpc_runtime::Scalar>::constant(0.5);
+        let t343: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t342;
         let t348: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t343;
         let t349: S = t315 + t348;
         let t350: S = t169 * t349;
@@ -648,7 +648,7 @@ impl Bicycle {
         let t371: S = t115 * t369;
         let t372: S = t370 + t371;
         let t373: S = t10 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t374: S = t373 / <S as ::mpc_runtime::Scalar>::constant(0.5);
+        let t374: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t373;
         let t375: S = t337 + t353;
         let t376: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t375;
         let t377: S = t322 + t376;
@@ -673,26 +673,26 @@ impl Bicycle {
         let t393: S = ::mpc_runtime::Scalar::powi(t10, 2i32);
         let t394: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t393;
         let t395: S = t3 * t394;
-        let t396: S = t395 / <S as ::mpc_runtime::Scalar>::constant(0.5);
+        let t396: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t395;
         let t397: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t396;
         let t398: S = t146 * t397;
-        let t399: S = t22 * t398;
-        let t400: S = t23 * t397;
-        let t401: S = t22 * t400;
-        let t402: S = t22 * t394;
-        let t403: S = t402 / <S as ::mpc_runtime::Scalar>::constant(0.5);
+        let t399: S = t23 * t398;
+        let t400: S = t24 * t397;
+        let t401: S = t23 * t400;
+        let t402: S = t23 * t394;
+        let t403: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t402;
         let t406: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t403;
         let t407: S = t149 * t406;
-        let t408: S = t22 * t407;
-        let t409: S = t35 * t406;
-        let t410: S = t22 * t409;
+        let t408: S = t23 * t407;
+        let t409: S = t36 * t406;
+        let t410: S = t23 * t409;
         let t413: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t403;
         let t414: S = t152 * t413;
-        let t415: S = t47 * t414;
-        let t416: S = t48 * t413;
-        let t417: S = t47 * t416;
-        let t418: S = t47 * t394;
-        let t419: S = t418 / <S as ::mpc_runtime::Scalar>::constant(0.5);
+        let t415: S = t48 * t414;
+        let t416: S = t49 * t413;
+        let t417: S = t48 * t416;
+        let t418: S = t48 * t394;
+        let t419: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t418;
         let t420: S = t399 + t408;
         let t421: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t420;
         let t422: S = t415 + t421;
@@ -714,7 +714,7 @@ impl Bicycle {
         let t435: S = t80 * t432;
         let t436: S = t79 * t435;
         let t437: S = t79 * t394;
-        let t438: S = t437 / <S as ::mpc_runtime::Scalar>::constant(0.5);
+        let t438: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t437;
         let t443: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t438;
         let t444: S = t432 + t443;
         let t445: S = t164 * t444;
@@ -722,7 +722,7 @@ impl Bicycle {
         let t447: S = t93 * t444;
         let t448: S = t92 * t447;
         let t449: S = t92 * t394;
-        let t450: S = t449 / <S as ::mpc_runtime::Scalar>::constant(0.5);
+        let t450: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t449;
         let t455: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t450;
         let t456: S = t432 + t455;
         let t457: S = t169 * t456;
@@ -736,7 +736,7 @@ impl Bicycle {
         let t469: S = t116 * t466;
         let t470: S = t115 * t469;
         let t471: S = t115 * t394;
-        let t472: S = t471 / <S as ::mpc_runtime::Scalar>::constant(0.5);
+        let t472: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t471;
         let t473: S = t446 + t458;
         let t474: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t473;
         let t475: S = t434 + t474;
@@ -947,18 +947,24 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Bicycle<T> {
         reference: &BicycleReference<T>,
         params: &BicycleParams<T>,
     ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let finite = |v: &[T]| {
+            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+        };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..15usize {
             let m = k.min(2usize);
             let u: [T; 2usize] = ::core::array::from_fn(|i| self.ubar[m * 2usize + i]);
             let (next, jac) = Bicycle::linearize(&self.xbar[k], &u, &p);
+            finite_model = finite_model & finite(&jac);
             self.jac[k] = jac;
             let (obs, obs_jac) = Bicycle::observe(&next, &p);
+            finite_model = finite_model & finite(&next) & finite(&obs)
+                & finite(&obs_jac);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
@@ -991,10 +997,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Bicycle<T> {
                 += <T as ::mpc_runtime::Scalar>::constant(0.5) * e * e
                     + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
         }
-        let model_finite = self.xbar.iter().all(|r| finite(r))
-            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
-            && self.obs_jac.iter().all(|r| finite(r));
-        if !model_finite {
+        if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         {
@@ -5349,10 +5352,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Bicycle<T> {
         params: &BicycleParams<T>,
     ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let finite = |v: &[T]| {
+            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+        };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
+        let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..15usize {
             let (next, jac) = Bicycle::linearize(
@@ -5362,14 +5368,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Bicycle<T> {
             );
             self.jac[k] = jac;
             let (obs, obs_jac) = Bicycle::observe(&next, &p);
+            finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                & finite(&obs_jac);
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             self.xbar[k + 1] = next;
         }
-        let model_finite = self.xbar.iter().all(|r| finite(r))
-            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
-            && self.obs_jac.iter().all(|r| finite(r));
-        if !model_finite {
+        if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];

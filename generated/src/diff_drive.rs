@@ -194,15 +194,15 @@ impl DiffDrive {
         let t4: S = u[1usize];
         let t6: S = t3 + t4;
         let t7: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t6;
-        let t9: S = t7 / <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t10: S = t4 - t3;
-        let t11: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t10;
-        let t13: S = t11 / <S as ::mpc_runtime::Scalar>::constant(0.3);
-        let t14: S = ::mpc_runtime::Scalar::cos(t2);
-        let t15: S = t9 * t14;
-        let t16: S = ::mpc_runtime::Scalar::sin(t2);
-        let t17: S = t9 * t16;
-        [t15, t17, t13]
+        let t10: S = t7 * <S as ::mpc_runtime::Scalar>::constant(0.5);
+        let t11: S = t4 - t3;
+        let t12: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t11;
+        let t14: S = t12 / <S as ::mpc_runtime::Scalar>::constant(0.3);
+        let t15: S = ::mpc_runtime::Scalar::cos(t2);
+        let t16: S = t10 * t15;
+        let t17: S = ::mpc_runtime::Scalar::sin(t2);
+        let t18: S = t10 * t17;
+        [t16, t18, t14]
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
     #[allow(unused_variables, clippy::all)]
@@ -218,72 +218,72 @@ impl DiffDrive {
         let t4: S = u[1usize];
         let t6: S = t3 + t4;
         let t7: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t6;
-        let t9: S = t7 / <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t10: S = t4 - t3;
-        let t11: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t10;
-        let t13: S = t11 / <S as ::mpc_runtime::Scalar>::constant(0.3);
-        let t14: S = ::mpc_runtime::Scalar::cos(t2);
-        let t15: S = t9 * t14;
-        let t16: S = ::mpc_runtime::Scalar::sin(t2);
-        let t17: S = t9 * t16;
-        let t23: S = t13 * <S as ::mpc_runtime::Scalar>::constant(0.025);
-        let t24: S = t2 + t23;
-        let t25: S = ::mpc_runtime::Scalar::cos(t24);
-        let t26: S = t9 * t25;
-        let t27: S = ::mpc_runtime::Scalar::sin(t24);
-        let t28: S = t9 * t27;
-        let t37: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t13;
-        let t38: S = t2 + t37;
-        let t39: S = ::mpc_runtime::Scalar::cos(t38);
-        let t40: S = t9 * t39;
-        let t41: S = ::mpc_runtime::Scalar::sin(t38);
-        let t42: S = t9 * t41;
-        let t43: S = t26 + t26;
-        let t44: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t43;
-        let t45: S = t15 + t44;
-        let t46: S = t40 + t45;
-        let t48: S = t46 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333);
-        let t49: S = t0 + t48;
-        let t50: S = t28 + t28;
-        let t51: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t50;
-        let t52: S = t17 + t51;
-        let t53: S = t42 + t52;
-        let t54: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t53;
-        let t55: S = t1 + t54;
-        let t56: S = t13 + t13;
-        let t57: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t56;
-        let t58: S = t13 + t57;
-        let t59: S = t13 + t58;
-        let t60: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t59;
-        let t61: S = t2 + t60;
-        let t62: S = ::mpc_runtime::Scalar::cos(t61);
-        let t63: S = t9 * t62;
-        let t64: S = ::mpc_runtime::Scalar::sin(t61);
-        let t65: S = t9 * t64;
-        let t70: S = t23 + t61;
-        let t71: S = ::mpc_runtime::Scalar::cos(t70);
-        let t72: S = t9 * t71;
-        let t73: S = ::mpc_runtime::Scalar::sin(t70);
-        let t74: S = t9 * t73;
-        let t83: S = t37 + t61;
-        let t84: S = ::mpc_runtime::Scalar::cos(t83);
-        let t85: S = t9 * t84;
-        let t86: S = ::mpc_runtime::Scalar::sin(t83);
-        let t87: S = t9 * t86;
-        let t88: S = t72 + t72;
-        let t89: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t88;
-        let t90: S = t63 + t89;
-        let t91: S = t85 + t90;
-        let t92: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t91;
-        let t93: S = t49 + t92;
-        let t94: S = t74 + t74;
-        let t95: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t94;
-        let t96: S = t65 + t95;
-        let t97: S = t87 + t96;
-        let t98: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t97;
-        let t99: S = t55 + t98;
-        let t100: S = t60 + t61;
-        [t93, t99, t100]
+        let t10: S = t7 * <S as ::mpc_runtime::Scalar>::constant(0.5);
+        let t11: S = t4 - t3;
+        let t12: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t11;
+        let t14: S = t12 / <S as ::mpc_runtime::Scalar>::constant(0.3);
+        let t15: S = ::mpc_runtime::Scalar::cos(t2);
+        let t16: S = t10 * t15;
+        let t17: S = ::mpc_runtime::Scalar::sin(t2);
+        let t18: S = t10 * t17;
+        let t24: S = t14 * <S as ::mpc_runtime::Scalar>::constant(0.025);
+        let t25: S = t2 + t24;
+        let t26: S = ::mpc_runtime::Scalar::cos(t25);
+        let t27: S = t10 * t26;
+        let t28: S = ::mpc_runtime::Scalar::sin(t25);
+        let t29: S = t10 * t28;
+        let t38: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t14;
+        let t39: S = t2 + t38;
+        let t40: S = ::mpc_runtime::Scalar::cos(t39);
+        let t41: S = t10 * t40;
+        let t42: S = ::mpc_runtime::Scalar::sin(t39);
+        let t43: S = t10 * t42;
+        let t44: S = t27 + t27;
+        let t45: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t44;
+        let t46: S = t16 + t45;
+        let t47: S = t41 + t46;
+        let t49: S = t47 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333);
+        let t50: S = t0 + t49;
+        let t51: S = t29 + t29;
+        let t52: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t51;
+        let t53: S = t18 + t52;
+        let t54: S = t43 + t53;
+        let t55: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t54;
+        let t56: S = t1 + t55;
+        let t57: S = t14 + t14;
+        let t58: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t57;
+        let t59: S = t14 + t58;
+        let t60: S = t14 + t59;
+        let t61: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t60;
+        let t62: S = t2 + t61;
+        let t63: S = ::mpc_runtime::Scalar::cos(t62);
+        let t64: S = t10 * t63;
+        let t65: S = ::mpc_runtime::Scalar::sin(t62);
+        let t66: S = t10 * t65;
+        let t71: S = t24 + t62;
+        let t72: S = ::mpc_runtime::Scalar::cos(t71);
+        let t73: S = t10 * t72;
+        let t74: S = ::mpc_runtime::Scalar::sin(t71);
+        let t75: S = t10 * t74;
+        let t84: S = t38 + t62;
+        let t85: S = ::mpc_runtime::Scalar::cos(t84);
+        let t86: S = t10 * t85;
+        let t87: S = ::mpc_runtime::Scalar::sin(t84);
+        let t88: S = t10 * t87;
+        let t89: S = t73 + t73;
+        let t90: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t89;
+        let t91: S = t64 + t90;
+        let t92: S = t86 + t91;
+        let t93: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t92;
+        let t94: S = t50 + t93;
+        let t95: S = t75 + t75;
+        let t96: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t95;
+        let t97: S = t66 + t96;
+        let t98: S = t88 + t97;
+        let t99: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t98;
+        let t100: S = t56 + t99;
+        let t101: S = t61 + t62;
+        [t94, t100, t101]
     }
     /// The declared outputs.
     #[allow(unused_variables, clippy::all)]
@@ -307,236 +307,236 @@ impl DiffDrive {
         let t4: S = u[1usize];
         let t6: S = t3 + t4;
         let t7: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t6;
-        let t9: S = t7 / <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t10: S = t4 - t3;
-        let t11: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t10;
-        let t13: S = t11 / <S as ::mpc_runtime::Scalar>::constant(0.3);
-        let t14: S = ::mpc_runtime::Scalar::cos(t2);
-        let t15: S = t9 * t14;
-        let t16: S = ::mpc_runtime::Scalar::sin(t2);
-        let t17: S = t9 * t16;
-        let t23: S = t13 * <S as ::mpc_runtime::Scalar>::constant(0.025);
-        let t24: S = t2 + t23;
-        let t25: S = ::mpc_runtime::Scalar::cos(t24);
-        let t26: S = t9 * t25;
-        let t27: S = ::mpc_runtime::Scalar::sin(t24);
-        let t28: S = t9 * t27;
-        let t37: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t13;
-        let t38: S = t2 + t37;
-        let t39: S = ::mpc_runtime::Scalar::cos(t38);
-        let t40: S = t9 * t39;
-        let t41: S = ::mpc_runtime::Scalar::sin(t38);
-        let t42: S = t9 * t41;
-        let t43: S = t26 + t26;
-        let t44: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t43;
-        let t45: S = t15 + t44;
-        let t46: S = t40 + t45;
-        let t48: S = t46 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333);
-        let t49: S = t0 + t48;
-        let t50: S = t28 + t28;
-        let t51: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t50;
-        let t52: S = t17 + t51;
-        let t53: S = t42 + t52;
-        let t54: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t53;
-        let t55: S = t1 + t54;
-        let t56: S = t13 + t13;
-        let t57: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t56;
-        let t58: S = t13 + t57;
-        let t59: S = t13 + t58;
-        let t60: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t59;
-        let t61: S = t2 + t60;
-        let t62: S = ::mpc_runtime::Scalar::cos(t61);
-        let t63: S = t9 * t62;
-        let t64: S = ::mpc_runtime::Scalar::sin(t61);
-        let t65: S = t9 * t64;
-        let t70: S = t23 + t61;
-        let t71: S = ::mpc_runtime::Scalar::cos(t70);
-        let t72: S = t9 * t71;
-        let t73: S = ::mpc_runtime::Scalar::sin(t70);
-        let t74: S = t9 * t73;
-        let t83: S = t37 + t61;
-        let t84: S = ::mpc_runtime::Scalar::cos(t83);
-        let t85: S = t9 * t84;
-        let t86: S = ::mpc_runtime::Scalar::sin(t83);
-        let t87: S = t9 * t86;
-        let t88: S = t72 + t72;
-        let t89: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t88;
-        let t90: S = t63 + t89;
-        let t91: S = t85 + t90;
-        let t92: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t91;
-        let t93: S = t49 + t92;
-        let t94: S = t74 + t74;
-        let t95: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t94;
-        let t96: S = t65 + t95;
-        let t97: S = t87 + t96;
-        let t98: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t97;
-        let t99: S = t55 + t98;
-        let t100: S = t60 + t61;
-        let t103: S = -t16;
-        let t104: S = t9 * t103;
-        let t106: S = -t27;
-        let t107: S = t9 * t106;
-        let t110: S = -t41;
-        let t111: S = t9 * t110;
-        let t112: S = t107 + t107;
-        let t113: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t112;
-        let t114: S = t104 + t113;
-        let t115: S = t111 + t114;
-        let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t115;
-        let t117: S = -t64;
-        let t118: S = t9 * t117;
-        let t122: S = -t73;
-        let t123: S = t9 * t122;
-        let t130: S = -t86;
-        let t131: S = t9 * t130;
-        let t132: S = t123 + t123;
-        let t133: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t132;
-        let t134: S = t118 + t133;
-        let t135: S = t131 + t134;
-        let t136: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t135;
-        let t137: S = t116 + t136;
-        let t138: S = t48 + t92;
-        let t142: S = t14 * <S as ::mpc_runtime::Scalar>::constant(0.025);
-        let t143: S = t16 * <S as ::mpc_runtime::Scalar>::constant(0.025);
-        let t147: S = t106
+        let t10: S = t7 * <S as ::mpc_runtime::Scalar>::constant(0.5);
+        let t11: S = t4 - t3;
+        let t12: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t11;
+        let t14: S = t12 / <S as ::mpc_runtime::Scalar>::constant(0.3);
+        let t15: S = ::mpc_runtime::Scalar::cos(t2);
+        let t16: S = t10 * t15;
+        let t17: S = ::mpc_runtime::Scalar::sin(t2);
+        let t18: S = t10 * t17;
+        let t24: S = t14 * <S as ::mpc_runtime::Scalar>::constant(0.025);
+        let t25: S = t2 + t24;
+        let t26: S = ::mpc_runtime::Scalar::cos(t25);
+        let t27: S = t10 * t26;
+        let t28: S = ::mpc_runtime::Scalar::sin(t25);
+        let t29: S = t10 * t28;
+        let t38: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t14;
+        let t39: S = t2 + t38;
+        let t40: S = ::mpc_runtime::Scalar::cos(t39);
+        let t41: S = t10 * t40;
+        let t42: S = ::mpc_runtime::Scalar::sin(t39);
+        let t43: S = t10 * t42;
+        let t44: S = t27 + t27;
+        let t45: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t44;
+        let t46: S = t16 + t45;
+        let t47: S = t41 + t46;
+        let t49: S = t47 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333);
+        let t50: S = t0 + t49;
+        let t51: S = t29 + t29;
+        let t52: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t51;
+        let t53: S = t18 + t52;
+        let t54: S = t43 + t53;
+        let t55: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t54;
+        let t56: S = t1 + t55;
+        let t57: S = t14 + t14;
+        let t58: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t57;
+        let t59: S = t14 + t58;
+        let t60: S = t14 + t59;
+        let t61: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t60;
+        let t62: S = t2 + t61;
+        let t63: S = ::mpc_runtime::Scalar::cos(t62);
+        let t64: S = t10 * t63;
+        let t65: S = ::mpc_runtime::Scalar::sin(t62);
+        let t66: S = t10 * t65;
+        let t71: S = t24 + t62;
+        let t72: S = ::mpc_runtime::Scalar::cos(t71);
+        let t73: S = t10 * t72;
+        let t74: S = ::mpc_runtime::Scalar::sin(t71);
+        let t75: S = t10 * t74;
+        let t84: S = t38 + t62;
+        let t85: S = ::mpc_runtime::Scalar::cos(t84);
+        let t86: S = t10 * t85;
+        let t87: S = ::mpc_runtime::Scalar::sin(t84);
+        let t88: S = t10 * t87;
+        let t89: S = t73 + t73;
+        let t90: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t89;
+        let t91: S = t64 + t90;
+        let t92: S = t86 + t91;
+        let t93: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t92;
+        let t94: S = t50 + t93;
+        let t95: S = t75 + t75;
+        let t96: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t95;
+        let t97: S = t66 + t96;
+        let t98: S = t88 + t97;
+        let t99: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t98;
+        let t100: S = t56 + t99;
+        let t101: S = t61 + t62;
+        let t104: S = -t17;
+        let t105: S = t10 * t104;
+        let t107: S = -t28;
+        let t108: S = t10 * t107;
+        let t111: S = -t42;
+        let t112: S = t10 * t111;
+        let t113: S = t108 + t108;
+        let t114: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t113;
+        let t115: S = t105 + t114;
+        let t116: S = t112 + t115;
+        let t117: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t116;
+        let t118: S = -t65;
+        let t119: S = t10 * t118;
+        let t123: S = -t74;
+        let t124: S = t10 * t123;
+        let t131: S = -t87;
+        let t132: S = t10 * t131;
+        let t133: S = t124 + t124;
+        let t134: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t133;
+        let t135: S = t119 + t134;
+        let t136: S = t132 + t135;
+        let t137: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t136;
+        let t138: S = t117 + t137;
+        let t139: S = t49 + t93;
+        let t143: S = t15 * <S as ::mpc_runtime::Scalar>::constant(0.025);
+        let t144: S = t17 * <S as ::mpc_runtime::Scalar>::constant(0.025);
+        let t148: S = t107
             * <S as ::mpc_runtime::Scalar>::constant(-0.0041666666666666675);
-        let t148: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t25;
-        let t149: S = t9 * t147;
-        let t150: S = t148 + t149;
-        let t151: S = t25
+        let t149: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t26;
+        let t150: S = t10 * t148;
+        let t151: S = t149 + t150;
+        let t152: S = t26
             * <S as ::mpc_runtime::Scalar>::constant(-0.0041666666666666675);
-        let t152: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t27;
-        let t153: S = t9 * t151;
-        let t154: S = t152 + t153;
-        let t160: S = t110
+        let t153: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t28;
+        let t154: S = t10 * t152;
+        let t155: S = t153 + t154;
+        let t161: S = t111
             * <S as ::mpc_runtime::Scalar>::constant(-0.008333333333333335);
-        let t161: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t39;
-        let t162: S = t9 * t160;
-        let t163: S = t161 + t162;
-        let t164: S = t39
+        let t162: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t40;
+        let t163: S = t10 * t161;
+        let t164: S = t162 + t163;
+        let t165: S = t40
             * <S as ::mpc_runtime::Scalar>::constant(-0.008333333333333335);
-        let t165: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t41;
-        let t166: S = t9 * t164;
-        let t167: S = t165 + t166;
-        let t168: S = t150 + t150;
-        let t169: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t168;
-        let t170: S = t142 + t169;
-        let t171: S = t163 + t170;
-        let t172: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t171;
-        let t173: S = t154 + t154;
-        let t174: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t173;
-        let t175: S = t143 + t174;
-        let t176: S = t167 + t175;
-        let t177: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t176;
-        let t182: S = t117
+        let t166: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t42;
+        let t167: S = t10 * t165;
+        let t168: S = t166 + t167;
+        let t169: S = t151 + t151;
+        let t170: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t169;
+        let t171: S = t143 + t170;
+        let t172: S = t164 + t171;
+        let t173: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t172;
+        let t174: S = t155 + t155;
+        let t175: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t174;
+        let t176: S = t144 + t175;
+        let t177: S = t168 + t176;
+        let t178: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t177;
+        let t183: S = t118
             * <S as ::mpc_runtime::Scalar>::constant(-0.008333333333333335);
-        let t183: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t62;
-        let t184: S = t9 * t182;
-        let t185: S = t183 + t184;
-        let t186: S = t62
+        let t184: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t63;
+        let t185: S = t10 * t183;
+        let t186: S = t184 + t185;
+        let t187: S = t63
             * <S as ::mpc_runtime::Scalar>::constant(-0.008333333333333335);
-        let t187: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t64;
-        let t188: S = t9 * t186;
-        let t189: S = t187 + t188;
-        let t195: S = t122
+        let t188: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t65;
+        let t189: S = t10 * t187;
+        let t190: S = t188 + t189;
+        let t196: S = t123
             * <S as ::mpc_runtime::Scalar>::constant(-0.012500000000000002);
-        let t196: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t71;
-        let t197: S = t9 * t195;
-        let t198: S = t196 + t197;
-        let t199: S = t71
+        let t197: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t72;
+        let t198: S = t10 * t196;
+        let t199: S = t197 + t198;
+        let t200: S = t72
             * <S as ::mpc_runtime::Scalar>::constant(-0.012500000000000002);
-        let t200: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t73;
-        let t201: S = t9 * t199;
-        let t202: S = t200 + t201;
-        let t212: S = t130
+        let t201: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t74;
+        let t202: S = t10 * t200;
+        let t203: S = t201 + t202;
+        let t213: S = t131
             * <S as ::mpc_runtime::Scalar>::constant(-0.01666666666666667);
-        let t213: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t84;
-        let t214: S = t9 * t212;
-        let t215: S = t213 + t214;
-        let t216: S = t84 * <S as ::mpc_runtime::Scalar>::constant(-0.01666666666666667);
-        let t217: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t86;
-        let t218: S = t9 * t216;
-        let t219: S = t217 + t218;
-        let t220: S = t198 + t198;
-        let t221: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t220;
-        let t222: S = t185 + t221;
-        let t223: S = t215 + t222;
-        let t224: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t223;
-        let t225: S = t172 + t224;
-        let t226: S = t202 + t202;
-        let t227: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t226;
-        let t228: S = t189 + t227;
-        let t229: S = t219 + t228;
-        let t230: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t229;
-        let t231: S = t177 + t230;
-        let t234: S = t106
+        let t214: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t85;
+        let t215: S = t10 * t213;
+        let t216: S = t214 + t215;
+        let t217: S = t85 * <S as ::mpc_runtime::Scalar>::constant(-0.01666666666666667);
+        let t218: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t87;
+        let t219: S = t10 * t217;
+        let t220: S = t218 + t219;
+        let t221: S = t199 + t199;
+        let t222: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t221;
+        let t223: S = t186 + t222;
+        let t224: S = t216 + t223;
+        let t225: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t224;
+        let t226: S = t173 + t225;
+        let t227: S = t203 + t203;
+        let t228: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t227;
+        let t229: S = t190 + t228;
+        let t230: S = t220 + t229;
+        let t231: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t230;
+        let t232: S = t178 + t231;
+        let t235: S = t107
             * <S as ::mpc_runtime::Scalar>::constant(0.0041666666666666675);
-        let t235: S = t9 * t234;
-        let t236: S = t148 + t235;
-        let t237: S = t25
+        let t236: S = t10 * t235;
+        let t237: S = t149 + t236;
+        let t238: S = t26
             * <S as ::mpc_runtime::Scalar>::constant(0.0041666666666666675);
-        let t238: S = t9 * t237;
-        let t239: S = t152 + t238;
-        let t245: S = t110
+        let t239: S = t10 * t238;
+        let t240: S = t153 + t239;
+        let t246: S = t111
             * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333335);
-        let t246: S = t9 * t245;
-        let t247: S = t161 + t246;
-        let t248: S = t39 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333335);
-        let t249: S = t9 * t248;
-        let t250: S = t165 + t249;
-        let t251: S = t236 + t236;
-        let t252: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t251;
-        let t253: S = t142 + t252;
-        let t254: S = t247 + t253;
-        let t255: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t254;
-        let t256: S = t239 + t239;
-        let t257: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t256;
-        let t258: S = t143 + t257;
-        let t259: S = t250 + t258;
-        let t260: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t259;
-        let t265: S = t117
+        let t247: S = t10 * t246;
+        let t248: S = t162 + t247;
+        let t249: S = t40 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333335);
+        let t250: S = t10 * t249;
+        let t251: S = t166 + t250;
+        let t252: S = t237 + t237;
+        let t253: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t252;
+        let t254: S = t143 + t253;
+        let t255: S = t248 + t254;
+        let t256: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t255;
+        let t257: S = t240 + t240;
+        let t258: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t257;
+        let t259: S = t144 + t258;
+        let t260: S = t251 + t259;
+        let t261: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t260;
+        let t266: S = t118
             * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333335);
-        let t266: S = t9 * t265;
-        let t267: S = t183 + t266;
-        let t268: S = t62 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333335);
-        let t269: S = t9 * t268;
-        let t270: S = t187 + t269;
-        let t276: S = t122
+        let t267: S = t10 * t266;
+        let t268: S = t184 + t267;
+        let t269: S = t63 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333335);
+        let t270: S = t10 * t269;
+        let t271: S = t188 + t270;
+        let t277: S = t123
             * <S as ::mpc_runtime::Scalar>::constant(0.012500000000000002);
-        let t277: S = t9 * t276;
-        let t278: S = t196 + t277;
-        let t279: S = t71 * <S as ::mpc_runtime::Scalar>::constant(0.012500000000000002);
-        let t280: S = t9 * t279;
-        let t281: S = t200 + t280;
-        let t291: S = t130 * <S as ::mpc_runtime::Scalar>::constant(0.01666666666666667);
-        let t292: S = t9 * t291;
-        let t293: S = t213 + t292;
-        let t294: S = t84 * <S as ::mpc_runtime::Scalar>::constant(0.01666666666666667);
-        let t295: S = t9 * t294;
-        let t296: S = t217 + t295;
-        let t297: S = t278 + t278;
-        let t298: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t297;
-        let t299: S = t267 + t298;
-        let t300: S = t293 + t299;
-        let t301: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t300;
-        let t302: S = t255 + t301;
-        let t303: S = t281 + t281;
-        let t304: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t303;
-        let t305: S = t270 + t304;
-        let t306: S = t296 + t305;
-        let t307: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t306;
-        let t308: S = t260 + t307;
-        ([t93, t99, t100], [t137, t138, t225, t302, t231, t308])
+        let t278: S = t10 * t277;
+        let t279: S = t197 + t278;
+        let t280: S = t72 * <S as ::mpc_runtime::Scalar>::constant(0.012500000000000002);
+        let t281: S = t10 * t280;
+        let t282: S = t201 + t281;
+        let t292: S = t131 * <S as ::mpc_runtime::Scalar>::constant(0.01666666666666667);
+        let t293: S = t10 * t292;
+        let t294: S = t214 + t293;
+        let t295: S = t85 * <S as ::mpc_runtime::Scalar>::constant(0.01666666666666667);
+        let t296: S = t10 * t295;
+        let t297: S = t218 + t296;
+        let t298: S = t279 + t279;
+        let t299: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t298;
+        let t300: S = t268 + t299;
+        let t301: S = t294 + t300;
+        let t302: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t301;
+        let t303: S = t256 + t302;
+        let t304: S = t282 + t282;
+        let t305: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t304;
+        let t306: S = t271 + t305;
+        let t307: S = t297 + t306;
+        let t308: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t307;
+        let t309: S = t261 + t308;
+        ([t94, t100, t101], [t138, t139, t226, t303, t232, t309])
     }
     ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
     #[allow(unused_variables, clippy::all)]
@@ -732,18 +732,24 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DiffDrive<T> {
         reference: &DiffDriveReference<T>,
         params: &DiffDriveParams<T>,
     ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let finite = |v: &[T]| {
+            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+        };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..20usize {
             let m = k.min(2usize);
             let u: [T; 2usize] = ::core::array::from_fn(|i| self.ubar[m * 2usize + i]);
             let (next, jac) = DiffDrive::linearize(&self.xbar[k], &u, &p);
+            finite_model = finite_model & finite(&jac);
             self.jac[k] = jac;
             let (obs, obs_jac) = DiffDrive::observe(&next, &p);
+            finite_model = finite_model & finite(&next) & finite(&obs)
+                & finite(&obs_jac);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
@@ -779,10 +785,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DiffDrive<T> {
                 += <T as ::mpc_runtime::Scalar>::constant(0.001) * e * e
                     + <T as ::mpc_runtime::Scalar>::constant(0.01) * d * d;
         }
-        let model_finite = self.xbar.iter().all(|r| finite(r))
-            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
-            && self.obs_jac.iter().all(|r| finite(r));
-        if !model_finite {
+        if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         {
@@ -4752,10 +4755,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DiffDrive<T> {
         params: &DiffDriveParams<T>,
     ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let finite = |v: &[T]| {
+            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+        };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
+        let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..20usize {
             let (next, jac) = DiffDrive::linearize(
@@ -4765,14 +4771,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DiffDrive<T> {
             );
             self.jac[k] = jac;
             let (obs, obs_jac) = DiffDrive::observe(&next, &p);
+            finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                & finite(&obs_jac);
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             self.xbar[k + 1] = next;
         }
-        let model_finite = self.xbar.iter().all(|r| finite(r))
-            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
-            && self.obs_jac.iter().all(|r| finite(r));
-        if !model_finite {
+        if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];

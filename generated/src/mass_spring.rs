@@ -2638,17 +2638,22 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
         reference: &MassSpringReference<T>,
         params: &MassSpringParams<T>,
     ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let finite = |v: &[T]| {
+            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+        };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..15usize {
             let m = k.min(2usize);
             let u: [T; 1usize] = ::core::array::from_fn(|i| self.ubar[m * 1usize + i]);
             let next = MassSpring::step(&self.xbar[k], &u, &p);
             let (obs, obs_jac) = MassSpring::observe(&next, &p);
+            finite_model = finite_model & finite(&next) & finite(&obs)
+                & finite(&obs_jac);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
             let v = -p[1usize] - obs[1usize];
@@ -2685,10 +2690,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
                 += <T as ::mpc_runtime::Scalar>::constant(0.05) * e * e
                     + <T as ::mpc_runtime::Scalar>::constant(0.01) * d * d;
         }
-        let model_finite = self.xbar.iter().all(|r| finite(r))
-            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
-            && self.obs_jac.iter().all(|r| finite(r));
-        if !model_finite {
+        if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         {
@@ -3521,10 +3523,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
         params: &MassSpringParams<T>,
     ) -> Result<[T; 3usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let finite = |v: &[T]| {
+            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+        };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
+        let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..15usize {
             let (next, jac) = MassSpring::linearize(
@@ -3534,14 +3539,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
             );
             self.jac[k] = jac;
             let (obs, obs_jac) = MassSpring::observe(&next, &p);
+            finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                & finite(&obs_jac);
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             self.xbar[k + 1] = next;
         }
-        let model_finite = self.xbar.iter().all(|r| finite(r))
-            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
-            && self.obs_jac.iter().all(|r| finite(r));
-        if !model_finite {
+        if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 3usize];

@@ -5471,17 +5471,22 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
         reference: &MassSpringDamperReference<T>,
         params: &MassSpringDamperParams<T>,
     ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let finite = |v: &[T]| {
+            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+        };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..30usize {
             let m = k.min(3usize);
             let u: [T; 1usize] = ::core::array::from_fn(|i| self.ubar[m * 1usize + i]);
             let next = MassSpringDamper::step(&self.xbar[k], &u, &p);
             let (obs, obs_jac) = MassSpringDamper::observe(&next, &p);
+            finite_model = finite_model & finite(&next) & finite(&obs)
+                & finite(&obs_jac);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(50.0) * e * e;
             let v = <T as ::mpc_runtime::Scalar>::constant(-0.8) - obs[1usize];
@@ -5517,10 +5522,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
                 += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
                     + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
         }
-        let model_finite = self.xbar.iter().all(|r| finite(r))
-            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
-            && self.obs_jac.iter().all(|r| finite(r));
-        if !model_finite {
+        if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         {
@@ -6969,10 +6971,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
         params: &MassSpringDamperParams<T>,
     ) -> Result<[T; 4usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let finite = |v: &[T]| {
+            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+        };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
+        let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..30usize {
             let (next, jac) = MassSpringDamper::linearize(
@@ -6982,14 +6987,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
             );
             self.jac[k] = jac;
             let (obs, obs_jac) = MassSpringDamper::observe(&next, &p);
+            finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                & finite(&obs_jac);
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             self.xbar[k + 1] = next;
         }
-        let model_finite = self.xbar.iter().all(|r| finite(r))
-            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
-            && self.obs_jac.iter().all(|r| finite(r));
-        if !model_finite {
+        if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 4usize];

@@ -238,98 +238,101 @@ impl ObstacleUnicycle {
         let t110: S = ::mpc_runtime::Scalar::sqrt(t109);
         let t111: S = t107 + t110;
         let t112: S = ::mpc_runtime::Scalar::powi(t111, 2i32);
-        let t114: S = t112 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t115: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t114;
-        let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.5) / t115;
-        let t254: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t98;
-        let t255: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t106;
-        let t256: S = t254 / t255;
-        let t257: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t107;
-        let t258: S = t256 * t257;
-        let t259: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t110;
-        let t260: S = t258 / t259;
-        let t261: S = t256 + t260;
-        let t262: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t111;
-        let t263: S = t261 * t262;
-        let t264: S = t263 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t265: S = t116 * t264;
-        let t266: S = -t265;
-        let t267: S = t266 / t115;
-        let t268: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t100;
-        let t269: S = t268 / t255;
-        let t270: S = t257 * t269;
-        let t271: S = t270 / t259;
-        let t272: S = t269 + t271;
-        let t273: S = t262 * t272;
-        let t274: S = t273 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t275: S = t116 * t274;
-        let t276: S = -t275;
-        let t277: S = t276 / t115;
-        let t278: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t256;
-        let t279: S = t256 * t278;
-        let t280: S = <S as ::mpc_runtime::Scalar>::constant(2.0) - t279;
-        let t281: S = t280 / t255;
-        let t282: S = t257 * t281;
-        let t283: S = t279 + t282;
-        let t284: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t260;
-        let t285: S = t260 * t284;
-        let t286: S = t283 - t285;
-        let t287: S = t286 / t259;
-        let t288: S = t281 + t287;
-        let t289: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t261;
-        let t290: S = t262 * t288;
-        let t291: S = t261 * t289;
-        let t292: S = t290 + t291;
-        let t293: S = t292 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t294: S = t264 * t267;
-        let t295: S = t116 * t293;
-        let t296: S = t294 + t295;
-        let t297: S = -t296;
-        let t298: S = t297 - t294;
-        let t299: S = t298 / t115;
-        let t300: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t269;
-        let t306: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t271;
-        let t311: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t272;
-        let t316: S = t264 * t277;
-        let t320: S = t267 * t274;
-        let t323: S = t269 * t278;
-        let t324: S = -t323;
-        let t325: S = t324 / t255;
-        let t326: S = t257 * t325;
-        let t327: S = t323 + t326;
-        let t328: S = t271 * t284;
-        let t329: S = t327 - t328;
-        let t330: S = t329 / t259;
-        let t331: S = t325 + t330;
-        let t332: S = t272 * t289;
-        let t333: S = t262 * t331;
-        let t334: S = t332 + t333;
-        let t335: S = t334 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t336: S = t116 * t335;
-        let t337: S = t320 + t336;
-        let t338: S = -t337;
-        let t339: S = t338 - t316;
-        let t340: S = t339 / t115;
-        let t341: S = t269 * t300;
-        let t342: S = <S as ::mpc_runtime::Scalar>::constant(2.0) - t341;
-        let t343: S = t342 / t255;
-        let t344: S = t257 * t343;
-        let t345: S = t341 + t344;
-        let t346: S = t271 * t306;
-        let t347: S = t345 - t346;
-        let t348: S = t347 / t259;
-        let t349: S = t343 + t348;
-        let t350: S = t272 * t311;
-        let t351: S = t262 * t349;
-        let t352: S = t350 + t351;
-        let t353: S = t352 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t354: S = t274 * t277;
-        let t355: S = t116 * t353;
-        let t356: S = t354 + t355;
-        let t357: S = -t356;
-        let t358: S = t357 - t354;
-        let t359: S = t358 / t115;
-        (t116, [t267, t277], [t299, t340, t359])
+        let t115: S = t112 * <S as ::mpc_runtime::Scalar>::constant(0.25);
+        let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t115;
+        let t116_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t116;
+        let t117: S = <S as ::mpc_runtime::Scalar>::constant(0.5) * t116_inv;
+        let t255: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t98;
+        let t256: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t106;
+        let t256_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t256;
+        let t257: S = t255 * t256_inv;
+        let t258: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t107;
+        let t259: S = t257 * t258;
+        let t260: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t110;
+        let t260_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t260;
+        let t261: S = t259 * t260_inv;
+        let t262: S = t257 + t261;
+        let t263: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t111;
+        let t264: S = t262 * t263;
+        let t265: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t264;
+        let t266: S = t117 * t265;
+        let t267: S = -t266;
+        let t268: S = t267 * t116_inv;
+        let t269: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t100;
+        let t270: S = t269 * t256_inv;
+        let t271: S = t258 * t270;
+        let t272: S = t271 * t260_inv;
+        let t273: S = t270 + t272;
+        let t274: S = t263 * t273;
+        let t275: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t274;
+        let t276: S = t117 * t275;
+        let t277: S = -t276;
+        let t278: S = t277 * t116_inv;
+        let t279: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t257;
+        let t280: S = t257 * t279;
+        let t281: S = <S as ::mpc_runtime::Scalar>::constant(2.0) - t280;
+        let t282: S = t281 * t256_inv;
+        let t283: S = t258 * t282;
+        let t284: S = t280 + t283;
+        let t285: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t261;
+        let t286: S = t261 * t285;
+        let t287: S = t284 - t286;
+        let t288: S = t287 * t260_inv;
+        let t289: S = t282 + t288;
+        let t290: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t262;
+        let t291: S = t263 * t289;
+        let t292: S = t262 * t290;
+        let t293: S = t291 + t292;
+        let t294: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t293;
+        let t295: S = t265 * t268;
+        let t296: S = t117 * t294;
+        let t297: S = t295 + t296;
+        let t298: S = -t297;
+        let t299: S = t298 - t295;
+        let t300: S = t299 * t116_inv;
+        let t301: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t270;
+        let t307: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t272;
+        let t312: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t273;
+        let t317: S = t265 * t278;
+        let t321: S = t268 * t275;
+        let t324: S = t270 * t279;
+        let t325: S = -t324;
+        let t326: S = t325 * t256_inv;
+        let t327: S = t258 * t326;
+        let t328: S = t324 + t327;
+        let t329: S = t272 * t285;
+        let t330: S = t328 - t329;
+        let t331: S = t330 * t260_inv;
+        let t332: S = t326 + t331;
+        let t333: S = t273 * t290;
+        let t334: S = t263 * t332;
+        let t335: S = t333 + t334;
+        let t336: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t335;
+        let t337: S = t117 * t336;
+        let t338: S = t321 + t337;
+        let t339: S = -t338;
+        let t340: S = t339 - t317;
+        let t341: S = t340 * t116_inv;
+        let t342: S = t270 * t301;
+        let t343: S = <S as ::mpc_runtime::Scalar>::constant(2.0) - t342;
+        let t344: S = t343 * t256_inv;
+        let t345: S = t258 * t344;
+        let t346: S = t342 + t345;
+        let t347: S = t272 * t307;
+        let t348: S = t346 - t347;
+        let t349: S = t348 * t260_inv;
+        let t350: S = t344 + t349;
+        let t351: S = t273 * t312;
+        let t352: S = t263 * t350;
+        let t353: S = t351 + t352;
+        let t354: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t353;
+        let t355: S = t275 * t278;
+        let t356: S = t117 * t354;
+        let t357: S = t355 + t356;
+        let t358: S = -t357;
+        let t359: S = t358 - t355;
+        let t360: S = t359 * t116_inv;
+        (t117, [t268, t278], [t300, t341, t360])
     }
     ///Penalty 0's value alone (what the objective sums).
     #[allow(unused_variables, clippy::all)]
@@ -356,10 +359,10 @@ impl ObstacleUnicycle {
         let t110: S = ::mpc_runtime::Scalar::sqrt(t109);
         let t111: S = t107 + t110;
         let t112: S = ::mpc_runtime::Scalar::powi(t111, 2i32);
-        let t114: S = t112 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t115: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t114;
-        let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.5) / t115;
-        t116
+        let t115: S = t112 * <S as ::mpc_runtime::Scalar>::constant(0.25);
+        let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t115;
+        let t117: S = <S as ::mpc_runtime::Scalar>::constant(0.5) / t116;
+        t117
     }
     ///Penalty 0's gradient alone (what the objective's gradient sums).
     #[allow(unused_variables, clippy::all)]
@@ -386,34 +389,37 @@ impl ObstacleUnicycle {
         let t110: S = ::mpc_runtime::Scalar::sqrt(t109);
         let t111: S = t107 + t110;
         let t112: S = ::mpc_runtime::Scalar::powi(t111, 2i32);
-        let t114: S = t112 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t115: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t114;
-        let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.5) / t115;
-        let t254: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t98;
-        let t255: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t106;
-        let t256: S = t254 / t255;
-        let t257: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t107;
-        let t258: S = t256 * t257;
-        let t259: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t110;
-        let t260: S = t258 / t259;
-        let t261: S = t256 + t260;
-        let t262: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t111;
-        let t263: S = t261 * t262;
-        let t264: S = t263 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t265: S = t116 * t264;
-        let t266: S = -t265;
-        let t267: S = t266 / t115;
-        let t268: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t100;
-        let t269: S = t268 / t255;
-        let t270: S = t257 * t269;
-        let t271: S = t270 / t259;
-        let t272: S = t269 + t271;
-        let t273: S = t262 * t272;
-        let t274: S = t273 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t275: S = t116 * t274;
-        let t276: S = -t275;
-        let t277: S = t276 / t115;
-        [t267, t277]
+        let t115: S = t112 * <S as ::mpc_runtime::Scalar>::constant(0.25);
+        let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t115;
+        let t116_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t116;
+        let t117: S = <S as ::mpc_runtime::Scalar>::constant(0.5) * t116_inv;
+        let t255: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t98;
+        let t256: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t106;
+        let t256_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t256;
+        let t257: S = t255 * t256_inv;
+        let t258: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t107;
+        let t259: S = t257 * t258;
+        let t260: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t110;
+        let t260_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t260;
+        let t261: S = t259 * t260_inv;
+        let t262: S = t257 + t261;
+        let t263: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t111;
+        let t264: S = t262 * t263;
+        let t265: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t264;
+        let t266: S = t117 * t265;
+        let t267: S = -t266;
+        let t268: S = t267 * t116_inv;
+        let t269: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t100;
+        let t270: S = t269 * t256_inv;
+        let t271: S = t258 * t270;
+        let t272: S = t271 * t260_inv;
+        let t273: S = t270 + t272;
+        let t274: S = t263 * t273;
+        let t275: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t274;
+        let t276: S = t117 * t275;
+        let t277: S = -t276;
+        let t278: S = t277 * t116_inv;
+        [t268, t278]
     }
     ///The declared continuous dynamics: `x' = f(x, u, p)`.
     #[allow(unused_variables, clippy::all)]
@@ -587,103 +593,103 @@ impl ObstacleUnicycle {
         let t91: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t90;
         let t92: S = t48 + t91;
         let t93: S = t53 + t54;
-        let t119: S = -t7;
-        let t120: S = t3 * t119;
-        let t122: S = -t18;
-        let t123: S = t3 * t122;
-        let t126: S = -t33;
-        let t127: S = t3 * t126;
-        let t128: S = t123 + t123;
-        let t129: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t128;
-        let t130: S = t120 + t129;
-        let t131: S = t127 + t130;
-        let t132: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t131;
-        let t133: S = -t57;
-        let t134: S = t3 * t133;
-        let t138: S = -t66;
-        let t139: S = t3 * t138;
-        let t146: S = -t79;
-        let t147: S = t3 * t146;
-        let t148: S = t139 + t139;
-        let t149: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t148;
-        let t150: S = t134 + t149;
-        let t151: S = t147 + t150;
-        let t152: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t151;
-        let t153: S = t132 + t152;
-        let t154: S = t41 + t85;
-        let t157: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t16;
-        let t161: S = t16 + t16;
-        let t162: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t161;
-        let t163: S = t5 + t162;
-        let t164: S = t31 + t163;
-        let t165: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t164;
-        let t166: S = t18 + t18;
-        let t167: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t166;
-        let t168: S = t7 + t167;
-        let t169: S = t33 + t168;
-        let t170: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t169;
-        let t183: S = t64 + t64;
-        let t184: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t183;
-        let t185: S = t55 + t184;
-        let t186: S = t77 + t185;
-        let t187: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t186;
-        let t188: S = t165 + t187;
-        let t189: S = t66 + t66;
-        let t190: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t189;
-        let t191: S = t57 + t190;
-        let t192: S = t79 + t191;
-        let t193: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t192;
-        let t194: S = t170 + t193;
-        let t195: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t122;
-        let t196: S = t3 * t195;
-        let t197: S = t3 * t157;
-        let t202: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t126;
-        let t203: S = t3 * t202;
-        let t204: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t31;
-        let t205: S = t3 * t204;
-        let t206: S = t196 + t196;
-        let t207: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t206;
-        let t208: S = t203 + t207;
-        let t209: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t208;
-        let t210: S = t197 + t197;
-        let t211: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t210;
-        let t212: S = t205 + t211;
-        let t213: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t212;
-        let t216: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t133;
-        let t217: S = t3 * t216;
-        let t218: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t55;
-        let t219: S = t3 * t218;
-        let t225: S = t138 * <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001);
-        let t226: S = t3 * t225;
-        let t227: S = t64 * <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001);
-        let t228: S = t3 * t227;
-        let t238: S = t146 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t239: S = t3 * t238;
-        let t240: S = t77 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t241: S = t3 * t240;
-        let t242: S = t226 + t226;
-        let t243: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t242;
-        let t244: S = t217 + t243;
-        let t245: S = t239 + t244;
-        let t246: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t245;
-        let t247: S = t209 + t246;
-        let t248: S = t228 + t228;
-        let t249: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t248;
-        let t250: S = t219 + t249;
-        let t251: S = t241 + t250;
-        let t252: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t251;
-        let t253: S = t213 + t252;
-        ([t86, t92, t93], [t153, t154, t188, t247, t194, t253])
+        let t120: S = -t7;
+        let t121: S = t3 * t120;
+        let t123: S = -t18;
+        let t124: S = t3 * t123;
+        let t127: S = -t33;
+        let t128: S = t3 * t127;
+        let t129: S = t124 + t124;
+        let t130: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t129;
+        let t131: S = t121 + t130;
+        let t132: S = t128 + t131;
+        let t133: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t132;
+        let t134: S = -t57;
+        let t135: S = t3 * t134;
+        let t139: S = -t66;
+        let t140: S = t3 * t139;
+        let t147: S = -t79;
+        let t148: S = t3 * t147;
+        let t149: S = t140 + t140;
+        let t150: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t149;
+        let t151: S = t135 + t150;
+        let t152: S = t148 + t151;
+        let t153: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t152;
+        let t154: S = t133 + t153;
+        let t155: S = t41 + t85;
+        let t158: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t16;
+        let t162: S = t16 + t16;
+        let t163: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t162;
+        let t164: S = t5 + t163;
+        let t165: S = t31 + t164;
+        let t166: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t165;
+        let t167: S = t18 + t18;
+        let t168: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t167;
+        let t169: S = t7 + t168;
+        let t170: S = t33 + t169;
+        let t171: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t170;
+        let t184: S = t64 + t64;
+        let t185: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t184;
+        let t186: S = t55 + t185;
+        let t187: S = t77 + t186;
+        let t188: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t187;
+        let t189: S = t166 + t188;
+        let t190: S = t66 + t66;
+        let t191: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t190;
+        let t192: S = t57 + t191;
+        let t193: S = t79 + t192;
+        let t194: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t193;
+        let t195: S = t171 + t194;
+        let t196: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t123;
+        let t197: S = t3 * t196;
+        let t198: S = t3 * t158;
+        let t203: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t127;
+        let t204: S = t3 * t203;
+        let t205: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t31;
+        let t206: S = t3 * t205;
+        let t207: S = t197 + t197;
+        let t208: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t207;
+        let t209: S = t204 + t208;
+        let t210: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t209;
+        let t211: S = t198 + t198;
+        let t212: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t211;
+        let t213: S = t206 + t212;
+        let t214: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t213;
+        let t217: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t134;
+        let t218: S = t3 * t217;
+        let t219: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t55;
+        let t220: S = t3 * t219;
+        let t226: S = t139 * <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001);
+        let t227: S = t3 * t226;
+        let t228: S = t64 * <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001);
+        let t229: S = t3 * t228;
+        let t239: S = t147 * <S as ::mpc_runtime::Scalar>::constant(0.1);
+        let t240: S = t3 * t239;
+        let t241: S = t77 * <S as ::mpc_runtime::Scalar>::constant(0.1);
+        let t242: S = t3 * t241;
+        let t243: S = t227 + t227;
+        let t244: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t243;
+        let t245: S = t218 + t244;
+        let t246: S = t240 + t245;
+        let t247: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t246;
+        let t248: S = t210 + t247;
+        let t249: S = t229 + t229;
+        let t250: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t249;
+        let t251: S = t220 + t250;
+        let t252: S = t242 + t251;
+        let t253: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t252;
+        let t254: S = t214 + t253;
+        ([t86, t92, t93], [t154, t155, t189, t248, t195, t254])
     }
     ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
     #[allow(unused_variables, clippy::all)]
@@ -783,7 +789,7 @@ impl ObstacleUnicycle {
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
     /// derivatives, condensing) and one prediction, counted in the macro; an SQP
     /// iteration repeats it.
-    pub const GENERATED_OPERATIONS: usize = 8919usize;
+    pub const GENERATED_OPERATIONS: usize = 8964usize;
     /// Whether the condensing code is unrolled over the stages (else a loop).
     pub const UNROLLED: bool = true;
 }
@@ -864,18 +870,24 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
         reference: &ObstacleUnicycleReference<T>,
         params: &ObstacleUnicycleParams<T>,
     ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let finite = |v: &[T]| {
+            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+        };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..15usize {
             let m = k.min(2usize);
             let u: [T; 2usize] = ::core::array::from_fn(|i| self.ubar[m * 2usize + i]);
             let (next, jac) = ObstacleUnicycle::linearize(&self.xbar[k], &u, &p);
+            finite_model = finite_model & finite(&jac);
             self.jac[k] = jac;
             let (obs, obs_jac) = ObstacleUnicycle::observe(&next, &p);
+            finite_model = finite_model & finite(&next) & finite(&obs)
+                & finite(&obs_jac);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
@@ -896,6 +908,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
                     g[i] += grad[i];
                 }
             }
+            finite_model = finite_model & finite(&h) & finite(&g);
             self.pen0_h[k] = h;
             self.pen0_g[k] = g;
             self.xbar[k + 1] = next;
@@ -919,12 +932,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
                 += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
                     + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
         }
-        let model_finite = self.xbar.iter().all(|r| finite(r))
-            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
-            && self.obs_jac.iter().all(|r| finite(r))
-            && self.pen0_h.iter().all(|r| finite(r))
-            && self.pen0_g.iter().all(|r| finite(r));
-        if !model_finite {
+        if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         {
@@ -5641,10 +5649,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
         params: &ObstacleUnicycleParams<T>,
     ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let finite = |v: &[T]| {
+            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+        };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
+        let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..15usize {
             let (next, jac) = ObstacleUnicycle::linearize(
@@ -5654,6 +5665,8 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
             );
             self.jac[k] = jac;
             let (obs, obs_jac) = ObstacleUnicycle::observe(&next, &p);
+            finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                & finite(&obs_jac);
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
@@ -5663,14 +5676,11 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
                     g[i] += grad[i];
                 }
             }
+            finite_model = finite_model & finite(&g);
             self.pen0_g[k] = g;
             self.xbar[k + 1] = next;
         }
-        let model_finite = self.xbar.iter().all(|r| finite(r))
-            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
-            && self.obs_jac.iter().all(|r| finite(r))
-            && self.pen0_g.iter().all(|r| finite(r));
-        if !model_finite {
+        if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
@@ -6272,98 +6282,101 @@ impl ObstacleUnicycleExact {
         let t110: S = ::mpc_runtime::Scalar::sqrt(t109);
         let t111: S = t107 + t110;
         let t112: S = ::mpc_runtime::Scalar::powi(t111, 2i32);
-        let t114: S = t112 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t115: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t114;
-        let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.5) / t115;
-        let t254: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t98;
-        let t255: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t106;
-        let t256: S = t254 / t255;
-        let t257: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t107;
-        let t258: S = t256 * t257;
-        let t259: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t110;
-        let t260: S = t258 / t259;
-        let t261: S = t256 + t260;
-        let t262: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t111;
-        let t263: S = t261 * t262;
-        let t264: S = t263 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t265: S = t116 * t264;
-        let t266: S = -t265;
-        let t267: S = t266 / t115;
-        let t268: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t100;
-        let t269: S = t268 / t255;
-        let t270: S = t257 * t269;
-        let t271: S = t270 / t259;
-        let t272: S = t269 + t271;
-        let t273: S = t262 * t272;
-        let t274: S = t273 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t275: S = t116 * t274;
-        let t276: S = -t275;
-        let t277: S = t276 / t115;
-        let t476: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t256;
-        let t477: S = t256 * t476;
-        let t478: S = <S as ::mpc_runtime::Scalar>::constant(2.0) - t477;
-        let t479: S = t478 / t255;
-        let t480: S = t257 * t479;
-        let t481: S = t477 + t480;
-        let t482: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t260;
-        let t483: S = t260 * t482;
-        let t484: S = t481 - t483;
-        let t485: S = t484 / t259;
-        let t486: S = t479 + t485;
-        let t487: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t261;
-        let t488: S = t262 * t486;
-        let t489: S = t261 * t487;
-        let t490: S = t488 + t489;
-        let t491: S = t490 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t492: S = t264 * t267;
-        let t493: S = t116 * t491;
-        let t494: S = t492 + t493;
-        let t495: S = -t494;
-        let t496: S = t495 - t492;
-        let t497: S = t496 / t115;
-        let t498: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t269;
-        let t504: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t271;
-        let t509: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t272;
-        let t514: S = t264 * t277;
-        let t518: S = t267 * t274;
-        let t521: S = t269 * t476;
-        let t522: S = -t521;
-        let t523: S = t522 / t255;
-        let t524: S = t257 * t523;
-        let t525: S = t521 + t524;
-        let t526: S = t271 * t482;
-        let t527: S = t525 - t526;
-        let t528: S = t527 / t259;
-        let t529: S = t523 + t528;
-        let t530: S = t272 * t487;
-        let t531: S = t262 * t529;
-        let t532: S = t530 + t531;
-        let t533: S = t532 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t534: S = t116 * t533;
-        let t535: S = t518 + t534;
-        let t536: S = -t535;
-        let t537: S = t536 - t514;
-        let t538: S = t537 / t115;
-        let t539: S = t269 * t498;
-        let t540: S = <S as ::mpc_runtime::Scalar>::constant(2.0) - t539;
-        let t541: S = t540 / t255;
-        let t542: S = t257 * t541;
-        let t543: S = t539 + t542;
-        let t544: S = t271 * t504;
-        let t545: S = t543 - t544;
-        let t546: S = t545 / t259;
-        let t547: S = t541 + t546;
-        let t548: S = t272 * t509;
-        let t549: S = t262 * t547;
-        let t550: S = t548 + t549;
-        let t551: S = t550 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t552: S = t274 * t277;
-        let t553: S = t116 * t551;
-        let t554: S = t552 + t553;
-        let t555: S = -t554;
-        let t556: S = t555 - t552;
-        let t557: S = t556 / t115;
-        (t116, [t267, t277], [t497, t538, t557])
+        let t115: S = t112 * <S as ::mpc_runtime::Scalar>::constant(0.25);
+        let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t115;
+        let t116_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t116;
+        let t117: S = <S as ::mpc_runtime::Scalar>::constant(0.5) * t116_inv;
+        let t255: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t98;
+        let t256: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t106;
+        let t256_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t256;
+        let t257: S = t255 * t256_inv;
+        let t258: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t107;
+        let t259: S = t257 * t258;
+        let t260: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t110;
+        let t260_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t260;
+        let t261: S = t259 * t260_inv;
+        let t262: S = t257 + t261;
+        let t263: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t111;
+        let t264: S = t262 * t263;
+        let t265: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t264;
+        let t266: S = t117 * t265;
+        let t267: S = -t266;
+        let t268: S = t267 * t116_inv;
+        let t269: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t100;
+        let t270: S = t269 * t256_inv;
+        let t271: S = t258 * t270;
+        let t272: S = t271 * t260_inv;
+        let t273: S = t270 + t272;
+        let t274: S = t263 * t273;
+        let t275: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t274;
+        let t276: S = t117 * t275;
+        let t277: S = -t276;
+        let t278: S = t277 * t116_inv;
+        let t477: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t257;
+        let t478: S = t257 * t477;
+        let t479: S = <S as ::mpc_runtime::Scalar>::constant(2.0) - t478;
+        let t480: S = t479 * t256_inv;
+        let t481: S = t258 * t480;
+        let t482: S = t478 + t481;
+        let t483: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t261;
+        let t484: S = t261 * t483;
+        let t485: S = t482 - t484;
+        let t486: S = t485 * t260_inv;
+        let t487: S = t480 + t486;
+        let t488: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t262;
+        let t489: S = t263 * t487;
+        let t490: S = t262 * t488;
+        let t491: S = t489 + t490;
+        let t492: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t491;
+        let t493: S = t265 * t268;
+        let t494: S = t117 * t492;
+        let t495: S = t493 + t494;
+        let t496: S = -t495;
+        let t497: S = t496 - t493;
+        let t498: S = t497 * t116_inv;
+        let t499: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t270;
+        let t505: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t272;
+        let t510: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t273;
+        let t515: S = t265 * t278;
+        let t519: S = t268 * t275;
+        let t522: S = t270 * t477;
+        let t523: S = -t522;
+        let t524: S = t523 * t256_inv;
+        let t525: S = t258 * t524;
+        let t526: S = t522 + t525;
+        let t527: S = t272 * t483;
+        let t528: S = t526 - t527;
+        let t529: S = t528 * t260_inv;
+        let t530: S = t524 + t529;
+        let t531: S = t273 * t488;
+        let t532: S = t263 * t530;
+        let t533: S = t531 + t532;
+        let t534: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t533;
+        let t535: S = t117 * t534;
+        let t536: S = t519 + t535;
+        let t537: S = -t536;
+        let t538: S = t537 - t515;
+        let t539: S = t538 * t116_inv;
+        let t540: S = t270 * t499;
+        let t541: S = <S as ::mpc_runtime::Scalar>::constant(2.0) - t540;
+        let t542: S = t541 * t256_inv;
+        let t543: S = t258 * t542;
+        let t544: S = t540 + t543;
+        let t545: S = t272 * t505;
+        let t546: S = t544 - t545;
+        let t547: S = t546 * t260_inv;
+        let t548: S = t542 + t547;
+        let t549: S = t273 * t510;
+        let t550: S = t263 * t548;
+        let t551: S = t549 + t550;
+        let t552: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t551;
+        let t553: S = t275 * t278;
+        let t554: S = t117 * t552;
+        let t555: S = t553 + t554;
+        let t556: S = -t555;
+        let t557: S = t556 - t553;
+        let t558: S = t557 * t116_inv;
+        (t117, [t268, t278], [t498, t539, t558])
     }
     ///Penalty 0's value alone (what the objective sums).
     #[allow(unused_variables, clippy::all)]
@@ -6390,10 +6403,10 @@ impl ObstacleUnicycleExact {
         let t110: S = ::mpc_runtime::Scalar::sqrt(t109);
         let t111: S = t107 + t110;
         let t112: S = ::mpc_runtime::Scalar::powi(t111, 2i32);
-        let t114: S = t112 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t115: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t114;
-        let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.5) / t115;
-        t116
+        let t115: S = t112 * <S as ::mpc_runtime::Scalar>::constant(0.25);
+        let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t115;
+        let t117: S = <S as ::mpc_runtime::Scalar>::constant(0.5) / t116;
+        t117
     }
     ///Penalty 0's gradient alone (what the objective's gradient sums).
     #[allow(unused_variables, clippy::all)]
@@ -6420,34 +6433,37 @@ impl ObstacleUnicycleExact {
         let t110: S = ::mpc_runtime::Scalar::sqrt(t109);
         let t111: S = t107 + t110;
         let t112: S = ::mpc_runtime::Scalar::powi(t111, 2i32);
-        let t114: S = t112 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t115: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t114;
-        let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.5) / t115;
-        let t254: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t98;
-        let t255: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t106;
-        let t256: S = t254 / t255;
-        let t257: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t107;
-        let t258: S = t256 * t257;
-        let t259: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t110;
-        let t260: S = t258 / t259;
-        let t261: S = t256 + t260;
-        let t262: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t111;
-        let t263: S = t261 * t262;
-        let t264: S = t263 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t265: S = t116 * t264;
-        let t266: S = -t265;
-        let t267: S = t266 / t115;
-        let t268: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t100;
-        let t269: S = t268 / t255;
-        let t270: S = t257 * t269;
-        let t271: S = t270 / t259;
-        let t272: S = t269 + t271;
-        let t273: S = t262 * t272;
-        let t274: S = t273 / <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t275: S = t116 * t274;
-        let t276: S = -t275;
-        let t277: S = t276 / t115;
-        [t267, t277]
+        let t115: S = t112 * <S as ::mpc_runtime::Scalar>::constant(0.25);
+        let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t115;
+        let t116_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t116;
+        let t117: S = <S as ::mpc_runtime::Scalar>::constant(0.5) * t116_inv;
+        let t255: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t98;
+        let t256: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t106;
+        let t256_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t256;
+        let t257: S = t255 * t256_inv;
+        let t258: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t107;
+        let t259: S = t257 * t258;
+        let t260: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t110;
+        let t260_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t260;
+        let t261: S = t259 * t260_inv;
+        let t262: S = t257 + t261;
+        let t263: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t111;
+        let t264: S = t262 * t263;
+        let t265: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t264;
+        let t266: S = t117 * t265;
+        let t267: S = -t266;
+        let t268: S = t267 * t116_inv;
+        let t269: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t100;
+        let t270: S = t269 * t256_inv;
+        let t271: S = t258 * t270;
+        let t272: S = t271 * t260_inv;
+        let t273: S = t270 + t272;
+        let t274: S = t263 * t273;
+        let t275: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t274;
+        let t276: S = t117 * t275;
+        let t277: S = -t276;
+        let t278: S = t277 * t116_inv;
+        [t268, t278]
     }
     ///The declared continuous dynamics: `x' = f(x, u, p)`.
     #[allow(unused_variables, clippy::all)]
@@ -6621,254 +6637,254 @@ impl ObstacleUnicycleExact {
         let t91: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t90;
         let t92: S = t48 + t91;
         let t93: S = t53 + t54;
-        let t119: S = -t7;
-        let t120: S = t3 * t119;
-        let t122: S = -t18;
-        let t123: S = t3 * t122;
-        let t126: S = -t33;
-        let t127: S = t3 * t126;
-        let t128: S = t123 + t123;
-        let t129: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t128;
-        let t130: S = t120 + t129;
-        let t131: S = t127 + t130;
-        let t132: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t131;
-        let t133: S = -t57;
-        let t134: S = t3 * t133;
-        let t138: S = -t66;
-        let t139: S = t3 * t138;
-        let t146: S = -t79;
-        let t147: S = t3 * t146;
-        let t148: S = t139 + t139;
-        let t149: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t148;
-        let t150: S = t134 + t149;
-        let t151: S = t147 + t150;
-        let t152: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t151;
-        let t153: S = t132 + t152;
-        let t154: S = t41 + t85;
-        let t157: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t16;
-        let t161: S = t16 + t16;
-        let t162: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t161;
-        let t163: S = t5 + t162;
-        let t164: S = t31 + t163;
-        let t165: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t164;
-        let t166: S = t18 + t18;
-        let t167: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t166;
-        let t168: S = t7 + t167;
-        let t169: S = t33 + t168;
-        let t170: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t169;
-        let t183: S = t64 + t64;
-        let t184: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t183;
-        let t185: S = t55 + t184;
-        let t186: S = t77 + t185;
-        let t187: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t186;
-        let t188: S = t165 + t187;
-        let t189: S = t66 + t66;
-        let t190: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t189;
-        let t191: S = t57 + t190;
-        let t192: S = t79 + t191;
-        let t193: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t192;
-        let t194: S = t170 + t193;
-        let t195: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t122;
-        let t196: S = t3 * t195;
-        let t197: S = t3 * t157;
-        let t202: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t126;
-        let t203: S = t3 * t202;
-        let t204: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t31;
-        let t205: S = t3 * t204;
-        let t206: S = t196 + t196;
-        let t207: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t206;
-        let t208: S = t203 + t207;
-        let t209: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t208;
-        let t210: S = t197 + t197;
-        let t211: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t210;
-        let t212: S = t205 + t211;
-        let t213: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t212;
-        let t216: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t133;
-        let t217: S = t3 * t216;
-        let t218: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t55;
-        let t219: S = t3 * t218;
-        let t225: S = t138 * <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001);
-        let t226: S = t3 * t225;
-        let t227: S = t64 * <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001);
-        let t228: S = t3 * t227;
-        let t238: S = t146 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t239: S = t3 * t238;
-        let t240: S = t77 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t241: S = t3 * t240;
-        let t242: S = t226 + t226;
-        let t243: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t242;
-        let t244: S = t217 + t243;
-        let t245: S = t239 + t244;
-        let t246: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t245;
-        let t247: S = t209 + t246;
-        let t248: S = t228 + t228;
-        let t249: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t248;
-        let t250: S = t219 + t249;
-        let t251: S = t241 + t250;
-        let t252: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t251;
-        let t253: S = t213 + t252;
-        let t278: S = -t5;
-        let t279: S = t3 * t278;
-        let t281: S = -t16;
-        let t282: S = t3 * t281;
-        let t285: S = -t31;
-        let t286: S = t3 * t285;
-        let t287: S = t282 + t282;
-        let t288: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t287;
-        let t289: S = t279 + t288;
-        let t290: S = t286 + t289;
-        let t291: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t290;
-        let t292: S = -t55;
-        let t293: S = t3 * t292;
-        let t296: S = -t64;
-        let t297: S = t3 * t296;
-        let t302: S = -t77;
-        let t303: S = t3 * t302;
-        let t304: S = t297 + t297;
-        let t305: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t304;
-        let t306: S = t293 + t305;
-        let t307: S = t303 + t306;
-        let t308: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t307;
-        let t309: S = t291 + t308;
-        let t312: S = t122 - t18;
-        let t313: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t312;
-        let t314: S = t313 - t7;
-        let t315: S = t314 - t33;
-        let t316: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t315;
-        let t323: S = t138 - t66;
-        let t324: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t323;
-        let t325: S = t324 - t57;
-        let t326: S = t325 - t79;
-        let t327: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t326;
-        let t328: S = t316 + t327;
-        let t329: S = -t157;
-        let t333: S = -t204;
-        let t339: S = -t218;
-        let t343: S = -t227;
-        let t349: S = -t240;
-        let t357: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t195;
-        let t361: S = t195 + t195;
-        let t362: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t361;
-        let t363: S = t202 + t362;
-        let t364: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t363;
-        let t365: S = t157 + t157;
-        let t366: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t365;
-        let t367: S = t204 + t366;
-        let t368: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t367;
-        let t381: S = t225 + t225;
-        let t382: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t381;
-        let t383: S = t216 + t382;
-        let t384: S = t238 + t383;
-        let t385: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t384;
-        let t386: S = t364 + t385;
-        let t387: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t281;
-        let t388: S = t3 * t387;
-        let t391: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t285;
-        let t392: S = t3 * t391;
-        let t393: S = t388 + t388;
-        let t394: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t393;
-        let t395: S = t392 + t394;
-        let t396: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t395;
-        let t397: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t292;
-        let t398: S = t3 * t397;
-        let t401: S = <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001) * t296;
-        let t402: S = t3 * t401;
-        let t407: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t302;
-        let t408: S = t3 * t407;
-        let t409: S = t402 + t402;
-        let t410: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t409;
-        let t411: S = t398 + t410;
-        let t412: S = t408 + t411;
-        let t413: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t412;
-        let t414: S = t396 + t413;
-        let t415: S = t227 + t227;
-        let t416: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t415;
-        let t417: S = t218 + t416;
-        let t418: S = t240 + t417;
-        let t419: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t418;
-        let t420: S = t368 + t419;
-        let t421: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t329;
-        let t422: S = t3 * t421;
-        let t423: S = t3 * t357;
-        let t428: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t333;
-        let t429: S = t3 * t428;
-        let t430: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t202;
-        let t431: S = t3 * t430;
-        let t432: S = t422 + t422;
-        let t433: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t432;
-        let t434: S = t429 + t433;
-        let t435: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t434;
-        let t436: S = t423 + t423;
-        let t437: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t436;
-        let t438: S = t431 + t437;
-        let t439: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t438;
-        let t440: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t339;
-        let t441: S = t3 * t440;
-        let t442: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t216;
-        let t443: S = t3 * t442;
-        let t448: S = <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001) * t343;
-        let t449: S = t3 * t448;
-        let t450: S = <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001) * t225;
-        let t451: S = t3 * t450;
-        let t460: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t349;
-        let t461: S = t3 * t460;
-        let t462: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t238;
-        let t463: S = t3 * t462;
-        let t464: S = t449 + t449;
-        let t465: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t464;
-        let t466: S = t441 + t465;
-        let t467: S = t461 + t466;
-        let t468: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t467;
-        let t469: S = t435 + t468;
-        let t470: S = t451 + t451;
-        let t471: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t470;
-        let t472: S = t443 + t471;
-        let t473: S = t463 + t472;
-        let t474: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t473;
-        let t475: S = t439 + t474;
+        let t120: S = -t7;
+        let t121: S = t3 * t120;
+        let t123: S = -t18;
+        let t124: S = t3 * t123;
+        let t127: S = -t33;
+        let t128: S = t3 * t127;
+        let t129: S = t124 + t124;
+        let t130: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t129;
+        let t131: S = t121 + t130;
+        let t132: S = t128 + t131;
+        let t133: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t132;
+        let t134: S = -t57;
+        let t135: S = t3 * t134;
+        let t139: S = -t66;
+        let t140: S = t3 * t139;
+        let t147: S = -t79;
+        let t148: S = t3 * t147;
+        let t149: S = t140 + t140;
+        let t150: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t149;
+        let t151: S = t135 + t150;
+        let t152: S = t148 + t151;
+        let t153: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t152;
+        let t154: S = t133 + t153;
+        let t155: S = t41 + t85;
+        let t158: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t16;
+        let t162: S = t16 + t16;
+        let t163: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t162;
+        let t164: S = t5 + t163;
+        let t165: S = t31 + t164;
+        let t166: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t165;
+        let t167: S = t18 + t18;
+        let t168: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t167;
+        let t169: S = t7 + t168;
+        let t170: S = t33 + t169;
+        let t171: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t170;
+        let t184: S = t64 + t64;
+        let t185: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t184;
+        let t186: S = t55 + t185;
+        let t187: S = t77 + t186;
+        let t188: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t187;
+        let t189: S = t166 + t188;
+        let t190: S = t66 + t66;
+        let t191: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t190;
+        let t192: S = t57 + t191;
+        let t193: S = t79 + t192;
+        let t194: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t193;
+        let t195: S = t171 + t194;
+        let t196: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t123;
+        let t197: S = t3 * t196;
+        let t198: S = t3 * t158;
+        let t203: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t127;
+        let t204: S = t3 * t203;
+        let t205: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t31;
+        let t206: S = t3 * t205;
+        let t207: S = t197 + t197;
+        let t208: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t207;
+        let t209: S = t204 + t208;
+        let t210: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t209;
+        let t211: S = t198 + t198;
+        let t212: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t211;
+        let t213: S = t206 + t212;
+        let t214: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t213;
+        let t217: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t134;
+        let t218: S = t3 * t217;
+        let t219: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t55;
+        let t220: S = t3 * t219;
+        let t226: S = t139 * <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001);
+        let t227: S = t3 * t226;
+        let t228: S = t64 * <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001);
+        let t229: S = t3 * t228;
+        let t239: S = t147 * <S as ::mpc_runtime::Scalar>::constant(0.1);
+        let t240: S = t3 * t239;
+        let t241: S = t77 * <S as ::mpc_runtime::Scalar>::constant(0.1);
+        let t242: S = t3 * t241;
+        let t243: S = t227 + t227;
+        let t244: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t243;
+        let t245: S = t218 + t244;
+        let t246: S = t240 + t245;
+        let t247: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t246;
+        let t248: S = t210 + t247;
+        let t249: S = t229 + t229;
+        let t250: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t249;
+        let t251: S = t220 + t250;
+        let t252: S = t242 + t251;
+        let t253: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t252;
+        let t254: S = t214 + t253;
+        let t279: S = -t5;
+        let t280: S = t3 * t279;
+        let t282: S = -t16;
+        let t283: S = t3 * t282;
+        let t286: S = -t31;
+        let t287: S = t3 * t286;
+        let t288: S = t283 + t283;
+        let t289: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t288;
+        let t290: S = t280 + t289;
+        let t291: S = t287 + t290;
+        let t292: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t291;
+        let t293: S = -t55;
+        let t294: S = t3 * t293;
+        let t297: S = -t64;
+        let t298: S = t3 * t297;
+        let t303: S = -t77;
+        let t304: S = t3 * t303;
+        let t305: S = t298 + t298;
+        let t306: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t305;
+        let t307: S = t294 + t306;
+        let t308: S = t304 + t307;
+        let t309: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t308;
+        let t310: S = t292 + t309;
+        let t313: S = t123 - t18;
+        let t314: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t313;
+        let t315: S = t314 - t7;
+        let t316: S = t315 - t33;
+        let t317: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t316;
+        let t324: S = t139 - t66;
+        let t325: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t324;
+        let t326: S = t325 - t57;
+        let t327: S = t326 - t79;
+        let t328: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t327;
+        let t329: S = t317 + t328;
+        let t330: S = -t158;
+        let t334: S = -t205;
+        let t340: S = -t219;
+        let t344: S = -t228;
+        let t350: S = -t241;
+        let t358: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t196;
+        let t362: S = t196 + t196;
+        let t363: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t362;
+        let t364: S = t203 + t363;
+        let t365: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t364;
+        let t366: S = t158 + t158;
+        let t367: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t366;
+        let t368: S = t205 + t367;
+        let t369: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t368;
+        let t382: S = t226 + t226;
+        let t383: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t382;
+        let t384: S = t217 + t383;
+        let t385: S = t239 + t384;
+        let t386: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t385;
+        let t387: S = t365 + t386;
+        let t388: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t282;
+        let t389: S = t3 * t388;
+        let t392: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t286;
+        let t393: S = t3 * t392;
+        let t394: S = t389 + t389;
+        let t395: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t394;
+        let t396: S = t393 + t395;
+        let t397: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t396;
+        let t398: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t293;
+        let t399: S = t3 * t398;
+        let t402: S = <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001) * t297;
+        let t403: S = t3 * t402;
+        let t408: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t303;
+        let t409: S = t3 * t408;
+        let t410: S = t403 + t403;
+        let t411: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t410;
+        let t412: S = t399 + t411;
+        let t413: S = t409 + t412;
+        let t414: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t413;
+        let t415: S = t397 + t414;
+        let t416: S = t228 + t228;
+        let t417: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t416;
+        let t418: S = t219 + t417;
+        let t419: S = t241 + t418;
+        let t420: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t419;
+        let t421: S = t369 + t420;
+        let t422: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t330;
+        let t423: S = t3 * t422;
+        let t424: S = t3 * t358;
+        let t429: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t334;
+        let t430: S = t3 * t429;
+        let t431: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t203;
+        let t432: S = t3 * t431;
+        let t433: S = t423 + t423;
+        let t434: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t433;
+        let t435: S = t430 + t434;
+        let t436: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t435;
+        let t437: S = t424 + t424;
+        let t438: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t437;
+        let t439: S = t432 + t438;
+        let t440: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t439;
+        let t441: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t340;
+        let t442: S = t3 * t441;
+        let t443: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t217;
+        let t444: S = t3 * t443;
+        let t449: S = <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001) * t344;
+        let t450: S = t3 * t449;
+        let t451: S = <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001) * t226;
+        let t452: S = t3 * t451;
+        let t461: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t350;
+        let t462: S = t3 * t461;
+        let t463: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t239;
+        let t464: S = t3 * t463;
+        let t465: S = t450 + t450;
+        let t466: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t465;
+        let t467: S = t442 + t466;
+        let t468: S = t462 + t467;
+        let t469: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t468;
+        let t470: S = t436 + t469;
+        let t471: S = t452 + t452;
+        let t472: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t471;
+        let t473: S = t444 + t472;
+        let t474: S = t464 + t473;
+        let t475: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t474;
+        let t476: S = t440 + t475;
         (
             [t86, t92, t93],
             [
-                t153,
                 t154,
-                t188,
-                t247,
-                t194,
-                t253,
-                t309,
-                t328,
-                t414,
-                t386,
-                t469,
-                t153,
-                t188,
-                t247,
-                t420,
-                t475,
+                t155,
+                t189,
+                t248,
+                t195,
+                t254,
+                t310,
+                t329,
+                t415,
+                t387,
+                t470,
+                t154,
+                t189,
+                t248,
+                t421,
+                t476,
             ],
         )
     }
@@ -6970,7 +6986,7 @@ impl ObstacleUnicycleExact {
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
     /// derivatives, condensing) and one prediction, counted in the macro; an SQP
     /// iteration repeats it.
-    pub const GENERATED_OPERATIONS: usize = 19401usize;
+    pub const GENERATED_OPERATIONS: usize = 19446usize;
     /// Whether the condensing code is unrolled over the stages (else a loop).
     pub const UNROLLED: bool = false;
 }
@@ -7056,18 +7072,24 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
         reference: &ObstacleUnicycleExactReference<T>,
         params: &ObstacleUnicycleExactParams<T>,
     ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let finite = |v: &[T]| {
+            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+        };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..15usize {
             let m = k.min(2usize);
             let u: [T; 2usize] = ::core::array::from_fn(|i| self.ubar[m * 2usize + i]);
             let (next, jac) = ObstacleUnicycleExact::linearize(&self.xbar[k], &u, &p);
+            finite_model = finite_model & finite(&jac);
             self.jac[k] = jac;
             let (obs, obs_jac) = ObstacleUnicycleExact::observe(&next, &p);
+            finite_model = finite_model & finite(&next) & finite(&obs)
+                & finite(&obs_jac);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
@@ -7087,6 +7109,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
                     g[i] += grad[i];
                 }
             }
+            finite_model = finite_model & finite(&h) & finite(&g);
             self.pen0_h[k] = h;
             self.pen0_g[k] = g;
             self.xbar[k + 1] = next;
@@ -7110,12 +7133,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
                 += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
                     + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
         }
-        let model_finite = self.xbar.iter().all(|r| finite(r))
-            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
-            && self.obs_jac.iter().all(|r| finite(r))
-            && self.pen0_h.iter().all(|r| finite(r))
-            && self.pen0_g.iter().all(|r| finite(r));
-        if !model_finite {
+        if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         {
@@ -9623,10 +9641,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
         params: &ObstacleUnicycleExactParams<T>,
     ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let finite = |v: &[T]| {
+            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+        };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
+        let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..15usize {
             let (next, jac) = ObstacleUnicycleExact::linearize(
@@ -9636,6 +9657,8 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
             );
             self.jac[k] = jac;
             let (obs, obs_jac) = ObstacleUnicycleExact::observe(&next, &p);
+            finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                & finite(&obs_jac);
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
@@ -9645,14 +9668,11 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
                     g[i] += grad[i];
                 }
             }
+            finite_model = finite_model & finite(&g);
             self.pen0_g[k] = g;
             self.xbar[k + 1] = next;
         }
-        let model_finite = self.xbar.iter().all(|r| finite(r))
-            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
-            && self.obs_jac.iter().all(|r| finite(r))
-            && self.pen0_g.iter().all(|r| finite(r));
-        if !model_finite {
+        if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];

@@ -726,17 +726,22 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
         reference: &RateLimitedReference<T>,
         params: &RateLimitedParams<T>,
     ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let finite = |v: &[T]| {
+            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+        };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..12usize {
             let m = k.min(3usize);
             let u: [T; 2usize] = ::core::array::from_fn(|i| self.ubar[m * 2usize + i]);
             let next = RateLimited::step(&self.xbar[k], &u, &p);
             let (obs, obs_jac) = RateLimited::observe(&next, &p);
+            finite_model = finite_model & finite(&next) & finite(&obs)
+                & finite(&obs_jac);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
@@ -765,10 +770,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
                 += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
                     + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
         }
-        let model_finite = self.xbar.iter().all(|r| finite(r))
-            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
-            && self.obs_jac.iter().all(|r| finite(r));
-        if !model_finite {
+        if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         {
@@ -1911,10 +1913,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
         params: &RateLimitedParams<T>,
     ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let finite = |v: &[T]| {
+            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+        };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
+        let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..12usize {
             let (next, jac) = RateLimited::linearize(
@@ -1924,14 +1929,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
             );
             self.jac[k] = jac;
             let (obs, obs_jac) = RateLimited::observe(&next, &p);
+            finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                & finite(&obs_jac);
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             self.xbar[k + 1] = next;
         }
-        let model_finite = self.xbar.iter().all(|r| finite(r))
-            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
-            && self.obs_jac.iter().all(|r| finite(r));
-        if !model_finite {
+        if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 8usize];

@@ -510,18 +510,24 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
         reference: &SoftCircleReference<T>,
         params: &SoftCircleParams<T>,
     ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let finite = |v: &[T]| {
+            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+        };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..12usize {
             let m = k.min(2usize);
             let u: [T; 2usize] = ::core::array::from_fn(|i| self.ubar[m * 2usize + i]);
             let (next, jac) = SoftCircle::linearize(&self.xbar[k], &u, &p);
+            finite_model = finite_model & finite(&jac);
             self.jac[k] = jac;
             let (obs, obs_jac) = SoftCircle::observe(&next, &p);
+            finite_model = finite_model & finite(&next) & finite(&obs)
+                & finite(&obs_jac);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
@@ -556,10 +562,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
                 += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
                     + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
         }
-        let model_finite = self.xbar.iter().all(|r| finite(r))
-            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
-            && self.obs_jac.iter().all(|r| finite(r));
-        if !model_finite {
+        if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         {
@@ -1344,10 +1347,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
         params: &SoftCircleParams<T>,
     ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        let finite = |v: &[T]| {
+            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+        };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
+        let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..12usize {
             let (next, jac) = SoftCircle::linearize(
@@ -1357,14 +1363,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
             );
             self.jac[k] = jac;
             let (obs, obs_jac) = SoftCircle::observe(&next, &p);
+            finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                & finite(&obs_jac);
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             self.xbar[k + 1] = next;
         }
-        let model_finite = self.xbar.iter().all(|r| finite(r))
-            && self.jac.iter().all(|r| finite(r)) && self.obs.iter().all(|r| finite(r))
-            && self.obs_jac.iter().all(|r| finite(r));
-        if !model_finite {
+        if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];

@@ -1,5 +1,6 @@
 //! Straight-line code from graph nodes: one `let` per needed node, in id order (a
-//! topological and deterministic order), each graph input replaced by a Rust expression.
+//! topological and deterministic order), each graph input replaced by a Rust expression; a
+//! denominator shared by several divisions gets its reciprocal once.
 
 use proc_macro2::{Literal, TokenStream};
 use quote::{format_ident, quote};
@@ -43,6 +44,18 @@ pub fn straight_line(
             }
         }
     }
+    // Denominators of more than one needed division: their reciprocal is taken once and
+    // the divisions become products (a division costs several multiplications).
+    let mut divisions = vec![0usize; last];
+    for (i, need) in needed.iter().enumerate() {
+        if let (true, Node::Binary(Binary::Div, _, b)) = (*need, g.node(g.id(i)))
+            && g.as_constant(b).is_none()
+        {
+            divisions[b.index()] += 1;
+        }
+    }
+    let reciprocal = |id: Id| divisions[id.index()] > 1;
+    let r = |id: Id| format_ident!("{}{}_inv", prefix, id.index());
     let t = |id: Id| format_ident!("{}{}", prefix, id.index());
     let scalar = quote!(::mpc_runtime::Scalar);
     let mut body = TokenStream::new();
@@ -76,11 +89,16 @@ pub fn straight_line(
                 }
             }
             Node::Binary(op, a, b) => {
+                let nb = b;
                 let (a, b) = (arg(a), arg(b));
                 match op {
                     Binary::Add => quote!(#a + #b),
                     Binary::Sub => quote!(#a - #b),
                     Binary::Mul => quote!(#a * #b),
+                    Binary::Div if reciprocal(nb) => {
+                        let rb = r(nb);
+                        quote!(#a * #rb)
+                    }
                     Binary::Div => quote!(#a / #b),
                     Binary::Atan2 => quote!(#scalar::atan2(#a, #b)),
                     Binary::Min => quote!(#scalar::min(#a, #b)),
@@ -101,6 +119,12 @@ pub fn straight_line(
         }
         let name = t(id);
         body.extend(quote!(let #name: #ty = #value;));
+        if reciprocal(id) {
+            let inv = r(id);
+            let one = constant(ty, 1.0);
+            body.extend(quote!(let #inv: #ty = #one / #name;));
+            operations += 1;
+        }
     }
     let values = outputs
         .iter()

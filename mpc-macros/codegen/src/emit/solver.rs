@@ -649,13 +649,13 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
     } else {
         quote! {
             let (next, jac) = #name::linearize(&self.xbar[k], &u, &p);
+            finite_model = finite_model & finite(&jac);
             self.jac[k] = jac;
         }
     };
     let mut penalty_fields = TokenStream::new();
     let mut penalty_init = TokenStream::new();
     let mut penalty_stage = TokenStream::new();
-    let mut penalty_finite = TokenStream::new();
     let mut penalty_cost = TokenStream::new();
     for (j, pf) in f.penalties.iter().enumerate() {
         let (fh, fg) = (format_ident!("pen{}_h", j), format_ident!("pen{}_g", j));
@@ -684,12 +684,10 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 for i in 0..#nh { h[i] += hess[i]; }
                 for i in 0..#na { g[i] += grad[i]; }
             }
+            finite_model = finite_model & finite(&h) & finite(&g);
             self.#fh[k] = h;
             self.#fg[k] = g;
         });
-        penalty_finite.extend(
-            quote!(&& self.#fh.iter().all(|r| finite(r)) && self.#fg.iter().all(|r| finite(r))),
-        );
         let vname = format_ident!("penalty{}_value", j);
         penalty_cost.extend(quote! {
             for e in #entries {
@@ -899,6 +897,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 let grad = #name::#gname(&next, &p, &e);
                 for i in 0..#na { g[i] += grad[i]; }
             }
+            finite_model = finite_model & finite(&g);
             self.#fg[k] = g;
         });
         let args = &pf.args;
@@ -908,15 +907,6 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
             }
         });
     }
-    let adjoint_finite: TokenStream = f
-        .penalties
-        .iter()
-        .enumerate()
-        .map(|(j, _)| {
-            let fg = format_ident!("pen{}_g", j);
-            quote!(&& self.#fg.iter().all(|r| finite(r)))
-        })
-        .collect();
 
     let state = type_name(model, "State");
     let input = type_name(model, "Input");
@@ -1102,17 +1092,20 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
             /// other pass at a point it linearises).
             #[allow(clippy::all, unused_variables, unused_mut)]
             fn linearize_at(&mut self, state: &#state<T>, reference: &#reference<T>, params: &#params<T>) -> Result<T, #rt::mpc::SolveError> {
-                let finite = |v: &[T]| v.iter().all(|x| #real::is_finite(*x));
+                let finite = |v: &[T]| v.iter().fold(true, |ok, x| ok & #real::is_finite(*x));
                 let p = params.scalars();
                 let uref = reference.input.to_array();
                 let uprev = reference.previous_input.to_array();
                 let mut cost = #zero;
+                // Checked as the values are made (the state, by `check`).
+                let mut finite_model = true;
                 self.xbar[0] = state.to_array();
                 for k in 0..#np {
                     let m = k.min(#last_move);
                     let u: [T; #nu] = ::core::array::from_fn(|i| self.ubar[m * #nu + i]);
                     #simulate
                     let (obs, obs_jac) = #name::observe(&next, &p);
+                    finite_model = finite_model & finite(&next) & finite(&obs) & finite(&obs_jac);
                     #stage_cost
                     if k + 1 == #np {
                         #terminal_cost
@@ -1124,12 +1117,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 }
                 let moves: [[T; #nu]; #nc] = ::core::array::from_fn(|j| ::core::array::from_fn(|i| self.ubar[j * #nu + i]));
                 #move_cost
-                let model_finite = self.xbar.iter().all(|r| finite(r))
-                    && self.jac.iter().all(|r| finite(r))
-                    && self.obs.iter().all(|r| finite(r))
-                    && self.obs_jac.iter().all(|r| finite(r))
-                    #penalty_finite;
-                if !model_finite {
+                if !finite_model {
                     return Err(#rt::mpc::SolveError::ModelNonFinite);
                 }
                 #condense
@@ -1217,26 +1205,23 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
             #[allow(clippy::all, unused_variables, unused_mut)]
             pub fn objective_gradient(&mut self, state: &#state<T>, moves: &[[T; #nu]; #nc], reference: &#reference<T>, params: &#params<T>) -> Result<[T; #nuc], #rt::mpc::SolveError> {
                 Self::check(state, reference, params)?;
-                let finite = |v: &[T]| v.iter().all(|x| #real::is_finite(*x));
+                let finite = |v: &[T]| v.iter().fold(true, |ok, x| ok & #real::is_finite(*x));
                 let p = params.scalars();
                 let uref = reference.input.to_array();
                 let uprev = reference.previous_input.to_array();
+                let mut finite_model = true;
                 self.xbar[0] = state.to_array();
                 for k in 0..#np {
                     let (next, jac) = #name::linearize(&self.xbar[k], &moves[k.min(#last_move)], &p);
                     self.jac[k] = jac;
                     let (obs, obs_jac) = #name::observe(&next, &p);
+                    finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs) & finite(&obs_jac);
                     self.obs[k] = obs;
                     self.obs_jac[k] = obs_jac;
                     #adjoint_penalty_stage
                     self.xbar[k + 1] = next;
                 }
-                let model_finite = self.xbar.iter().all(|r| finite(r))
-                    && self.jac.iter().all(|r| finite(r))
-                    && self.obs.iter().all(|r| finite(r))
-                    && self.obs_jac.iter().all(|r| finite(r))
-                    #adjoint_finite;
-                if !model_finite {
+                if !finite_model {
                     return Err(#rt::mpc::SolveError::ModelNonFinite);
                 }
                 let mut grad = [#zero; #nuc];

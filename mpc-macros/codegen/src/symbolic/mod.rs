@@ -253,6 +253,14 @@ impl Graph {
                 if a == b {
                     return self.constant(1.0);
                 }
+                // By a power of two: the product with its reciprocal is the same number.
+                if let Some(c) = self.as_constant(b)
+                    && c.is_normal()
+                    && c.abs().to_bits() & ((1u64 << 52) - 1) == 0
+                    && (1.0 / c).is_normal()
+                {
+                    return self.scale(1.0 / c, a);
+                }
             }
             Binary::Min | Binary::Max if a == b => return a,
             _ => {}
