@@ -4319,7 +4319,7 @@ impl AsrTrackerRti {
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
     /// derivatives, condensing) and one prediction, counted in the macro; an SQP
     /// iteration repeats it.
-    pub const GENERATED_OPERATIONS: usize = 74004usize;
+    pub const GENERATED_OPERATIONS: usize = 73188usize;
     /// Whether the condensing code is unrolled over the stages (else a loop).
     pub const UNROLLED: bool = false;
 }
@@ -4523,6 +4523,14 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         {
+            let c0: T = self.ubar[0usize];
+            let c1: T = self.ubar[1usize];
+            let c2: T = self.ubar[2usize];
+            let c3: T = self.ubar[3usize];
+            let c4: T = self.ubar[4usize];
+            let c5: T = self.ubar[5usize];
+            let c6: T = self.ubar[6usize];
+            let c7: T = self.ubar[7usize];
             let c8: T = uref[0usize];
             let c9: T = uref[1usize];
             let c10: T = uref[2usize];
@@ -4531,14 +4539,30 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
             let c20: T = c9 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
             let c21: T = c10 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
             let c22: T = c11 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
-            self.gsum[0usize] = c19;
-            self.gsum[1usize] = c20;
-            self.gsum[2usize] = c21;
-            self.gsum[3usize] = c22;
-            self.gsum[4usize] = c19;
-            self.gsum[5usize] = c20;
-            self.gsum[6usize] = c21;
-            self.gsum[7usize] = c22;
+            let c23: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.02);
+            let c24: T = c19 + c23;
+            let c25: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.02);
+            let c26: T = c20 + c25;
+            let c27: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.02);
+            let c28: T = c21 + c27;
+            let c29: T = c3 * <T as ::mpc_runtime::Scalar>::constant(0.02);
+            let c30: T = c22 + c29;
+            let c31: T = c4 * <T as ::mpc_runtime::Scalar>::constant(0.02);
+            let c32: T = c19 + c31;
+            let c33: T = c5 * <T as ::mpc_runtime::Scalar>::constant(0.02);
+            let c34: T = c20 + c33;
+            let c35: T = c6 * <T as ::mpc_runtime::Scalar>::constant(0.02);
+            let c36: T = c21 + c35;
+            let c37: T = c7 * <T as ::mpc_runtime::Scalar>::constant(0.02);
+            let c38: T = c22 + c37;
+            self.gsum[0usize] = c24;
+            self.gsum[1usize] = c26;
+            self.gsum[2usize] = c28;
+            self.gsum[3usize] = c30;
+            self.gsum[4usize] = c32;
+            self.gsum[5usize] = c34;
+            self.gsum[6usize] = c36;
+            self.gsum[7usize] = c38;
         }
         self.hsum[0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.02);
         self.hsum[1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
@@ -4926,54 +4950,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
                 let c338: T = c48 * c104;
                 let c339: T = c94 * c124;
                 let c340: T = c338 + c339;
-                let c341: T = c0 * c140;
-                let c342: T = c125 - c341;
-                let c343: T = c1 * c148;
-                let c344: T = c342 - c343;
-                let c345: T = c2 * c156;
-                let c346: T = c344 - c345;
-                let c347: T = c3 * c164;
-                let c348: T = c346 - c347;
-                let c349: T = c4 * c172;
-                let c350: T = c348 - c349;
-                let c351: T = c5 * c180;
-                let c352: T = c350 - c351;
-                let c353: T = c6 * c188;
-                let c354: T = c352 - c353;
-                let c355: T = c7 * c196;
-                let c356: T = c354 - c355;
-                let c357: T = c0 * c204;
-                let c358: T = c126 - c357;
-                let c359: T = c1 * c212;
-                let c360: T = c358 - c359;
-                let c361: T = c2 * c220;
-                let c362: T = c360 - c361;
-                let c363: T = c3 * c228;
-                let c364: T = c362 - c363;
-                let c365: T = c4 * c236;
-                let c366: T = c364 - c365;
-                let c367: T = c5 * c244;
-                let c368: T = c366 - c367;
-                let c369: T = c6 * c252;
-                let c370: T = c368 - c369;
-                let c371: T = c7 * c260;
-                let c372: T = c370 - c371;
-                let c373: T = c0 * c264;
-                let c374: T = c127 - c373;
-                let c375: T = c1 * c268;
-                let c376: T = c374 - c375;
-                let c377: T = c2 * c272;
-                let c378: T = c376 - c377;
-                let c379: T = c3 * c276;
-                let c380: T = c378 - c379;
-                let c381: T = c4 * c280;
-                let c382: T = c380 - c381;
-                let c383: T = c5 * c284;
-                let c384: T = c382 - c383;
-                let c385: T = c6 * c288;
-                let c386: T = c384 - c385;
-                let c387: T = c7 * c292;
-                let c388: T = c386 - c387;
                 let c389: T = c0 * c295;
                 let c390: T = c128 - c389;
                 let c391: T = c1 * c298;
@@ -5006,7 +4982,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
                 let c418: T = c416 - c417;
                 let c419: T = c7 * c340;
                 let c420: T = c418 - c419;
-                let c421: T = c356 - c130;
+                let c421: T = c125 - c130;
                 let c423: T = c140 * <T as ::mpc_runtime::Scalar>::constant(200.0);
                 let c424: T = c421 * c423;
                 let c425: T = c85 + c424;
@@ -5103,7 +5079,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
                 let c516: T = c83 + c515;
                 let c517: T = c196 * c500;
                 let c518: T = c84 + c517;
-                let c519: T = c372 - c131;
+                let c519: T = c126 - c131;
                 let c520: T = c204 * <T as ::mpc_runtime::Scalar>::constant(200.0);
                 let c521: T = c519 * c520;
                 let c522: T = c425 + c521;
@@ -5200,7 +5176,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
                 let c613: T = c516 + c612;
                 let c614: T = c260 * c597;
                 let c615: T = c518 + c614;
-                let c616: T = c388 - c132;
+                let c616: T = c127 - c132;
                 let c618: T = c264 * <T as ::mpc_runtime::Scalar>::constant(20.0);
                 let c619: T = c616 * c618;
                 let c620: T = c522 + c619;
@@ -5770,54 +5746,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
                     let c338: T = c48 * c104;
                     let c339: T = c94 * c124;
                     let c340: T = c338 + c339;
-                    let c341: T = c0 * c140;
-                    let c342: T = c125 - c341;
-                    let c343: T = c1 * c148;
-                    let c344: T = c342 - c343;
-                    let c345: T = c2 * c156;
-                    let c346: T = c344 - c345;
-                    let c347: T = c3 * c164;
-                    let c348: T = c346 - c347;
-                    let c349: T = c4 * c172;
-                    let c350: T = c348 - c349;
-                    let c351: T = c5 * c180;
-                    let c352: T = c350 - c351;
-                    let c353: T = c6 * c188;
-                    let c354: T = c352 - c353;
-                    let c355: T = c7 * c196;
-                    let c356: T = c354 - c355;
-                    let c357: T = c0 * c204;
-                    let c358: T = c126 - c357;
-                    let c359: T = c1 * c212;
-                    let c360: T = c358 - c359;
-                    let c361: T = c2 * c220;
-                    let c362: T = c360 - c361;
-                    let c363: T = c3 * c228;
-                    let c364: T = c362 - c363;
-                    let c365: T = c4 * c236;
-                    let c366: T = c364 - c365;
-                    let c367: T = c5 * c244;
-                    let c368: T = c366 - c367;
-                    let c369: T = c6 * c252;
-                    let c370: T = c368 - c369;
-                    let c371: T = c7 * c260;
-                    let c372: T = c370 - c371;
-                    let c373: T = c0 * c264;
-                    let c374: T = c127 - c373;
-                    let c375: T = c1 * c268;
-                    let c376: T = c374 - c375;
-                    let c377: T = c2 * c272;
-                    let c378: T = c376 - c377;
-                    let c379: T = c3 * c276;
-                    let c380: T = c378 - c379;
-                    let c381: T = c4 * c280;
-                    let c382: T = c380 - c381;
-                    let c383: T = c5 * c284;
-                    let c384: T = c382 - c383;
-                    let c385: T = c6 * c288;
-                    let c386: T = c384 - c385;
-                    let c387: T = c7 * c292;
-                    let c388: T = c386 - c387;
                     let c389: T = c0 * c295;
                     let c390: T = c128 - c389;
                     let c391: T = c1 * c298;
@@ -5850,7 +5778,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
                     let c418: T = c416 - c417;
                     let c419: T = c7 * c340;
                     let c420: T = c418 - c419;
-                    let c421: T = c356 - c130;
+                    let c421: T = c125 - c130;
                     let c423: T = c140 * <T as ::mpc_runtime::Scalar>::constant(200.0);
                     let c424: T = c421 * c423;
                     let c425: T = c85 + c424;
@@ -5947,7 +5875,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
                     let c516: T = c83 + c515;
                     let c517: T = c196 * c500;
                     let c518: T = c84 + c517;
-                    let c519: T = c372 - c131;
+                    let c519: T = c126 - c131;
                     let c520: T = c204 * <T as ::mpc_runtime::Scalar>::constant(200.0);
                     let c521: T = c519 * c520;
                     let c522: T = c425 + c521;
@@ -6044,7 +5972,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
                     let c613: T = c516 + c612;
                     let c614: T = c260 * c597;
                     let c615: T = c518 + c614;
-                    let c616: T = c388 - c132;
+                    let c616: T = c127 - c132;
                     let c618: T = c264 * <T as ::mpc_runtime::Scalar>::constant(20.0);
                     let c619: T = c616 * c618;
                     let c620: T = c522 + c619;
@@ -6272,6 +6200,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
         }
         for a in 0..8usize {
             self.qp.g[a] = self.gsum[a];
+        }
+        for a in 0..8usize {
+            let mut s = <T as ::mpc_runtime::Real>::ZERO;
+            for b in 0..8usize {
+                s += self.qp.h[a][b] * self.ubar[b];
+            }
+            self.qp.g[a] -= s;
         }
         let mut lo = [-<T as ::mpc_runtime::Real>::INFINITY; 4usize];
         let mut hi = [<T as ::mpc_runtime::Real>::INFINITY; 4usize];

@@ -315,7 +315,7 @@ impl DoubleIntegrator {
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
     /// derivatives, condensing) and one prediction, counted in the macro; an SQP
     /// iteration repeats it.
-    pub const GENERATED_OPERATIONS: usize = 788usize;
+    pub const GENERATED_OPERATIONS: usize = 586usize;
     /// Whether the condensing code is unrolled over the stages (else a loop).
     pub const UNROLLED: bool = true;
     /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`.
@@ -509,791 +509,488 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
             let c3: T = self.ubar[3usize];
             let c4: T = uref[0usize];
             let c9: T = c4 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c13: T = self.obs[0usize][0usize];
-            let c14: T = self.obs[0usize][1usize];
-            let c15: T = reference.track[0usize][0usize];
-            let c16: T = reference.track[0usize][1usize];
-            let c17: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.005000000000000001);
-            let c18: T = c13 - c17;
-            let c19: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-            let c20: T = c14 - c19;
-            let c21: T = c18 - c15;
-            let c24: T = c21
+            let c10: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.2);
+            let c11: T = c9 + c10;
+            let c12: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.2);
+            let c13: T = c9 + c12;
+            let c14: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.2);
+            let c15: T = c9 + c14;
+            let c16: T = c3 * <T as ::mpc_runtime::Scalar>::constant(0.2);
+            let c17: T = c9 + c16;
+            let c21: T = self.obs[0usize][0usize];
+            let c22: T = self.obs[0usize][1usize];
+            let c23: T = reference.track[0usize][0usize];
+            let c24: T = reference.track[0usize][1usize];
+            let c29: T = c21 - c23;
+            let c32: T = c29
                 * <T as ::mpc_runtime::Scalar>::constant(0.10000000000000002);
-            let c25: T = c9 + c24;
-            let c28: T = c20 - c16;
-            let c30: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c28;
-            let c31: T = c25 + c30;
-            let c34: T = self.obs[1usize][0usize];
-            let c35: T = self.obs[1usize][1usize];
-            let c36: T = reference.track[1usize][0usize];
-            let c37: T = reference.track[1usize][1usize];
-            let c40: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.015000000000000003);
-            let c41: T = c34 - c40;
-            let c42: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.005000000000000001);
-            let c43: T = c41 - c42;
-            let c44: T = c35 - c19;
-            let c45: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-            let c46: T = c44 - c45;
-            let c47: T = c43 - c36;
-            let c49: T = c47
+            let c33: T = c11 + c32;
+            let c36: T = c22 - c24;
+            let c38: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c36;
+            let c39: T = c33 + c38;
+            let c42: T = self.obs[1usize][0usize];
+            let c43: T = self.obs[1usize][1usize];
+            let c44: T = reference.track[1usize][0usize];
+            let c45: T = reference.track[1usize][1usize];
+            let c55: T = c42 - c44;
+            let c57: T = c55
                 * <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004);
-            let c50: T = c31 + c49;
-            let c53: T = <T as ::mpc_runtime::Scalar>::constant(0.10000000000000002)
-                * c47;
-            let c54: T = c9 + c53;
-            let c56: T = c46 - c37;
-            let c57: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c56;
-            let c58: T = c50 + c57;
-            let c60: T = c54 + c57;
-            let c62: T = self.obs[2usize][0usize];
-            let c63: T = self.obs[2usize][1usize];
-            let c64: T = reference.track[2usize][0usize];
-            let c65: T = reference.track[2usize][1usize];
-            let c67: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.025000000000000005);
-            let c68: T = c62 - c67;
-            let c69: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.015000000000000003);
-            let c70: T = c68 - c69;
-            let c71: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.005000000000000001);
-            let c72: T = c70 - c71;
-            let c73: T = c63 - c19;
-            let c74: T = c73 - c45;
-            let c75: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-            let c76: T = c74 - c75;
-            let c77: T = c72 - c64;
-            let c79: T = c77
+            let c58: T = c39 + c57;
+            let c61: T = <T as ::mpc_runtime::Scalar>::constant(0.10000000000000002)
+                * c55;
+            let c62: T = c13 + c61;
+            let c64: T = c43 - c45;
+            let c65: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c64;
+            let c66: T = c58 + c65;
+            let c68: T = c62 + c65;
+            let c70: T = self.obs[2usize][0usize];
+            let c71: T = self.obs[2usize][1usize];
+            let c72: T = reference.track[2usize][0usize];
+            let c73: T = reference.track[2usize][1usize];
+            let c85: T = c70 - c72;
+            let c87: T = c85
                 * <T as ::mpc_runtime::Scalar>::constant(0.5000000000000001);
-            let c80: T = c58 + c79;
-            let c83: T = <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004)
-                * c77;
-            let c84: T = c60 + c83;
-            let c87: T = <T as ::mpc_runtime::Scalar>::constant(0.10000000000000002)
-                * c77;
-            let c88: T = c9 + c87;
-            let c90: T = c76 - c65;
-            let c91: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c90;
-            let c92: T = c80 + c91;
-            let c94: T = c84 + c91;
-            let c96: T = c88 + c91;
-            let c98: T = self.obs[3usize][0usize];
-            let c99: T = self.obs[3usize][1usize];
-            let c100: T = reference.track[3usize][0usize];
-            let c101: T = reference.track[3usize][1usize];
-            let c103: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.035);
-            let c104: T = c98 - c103;
-            let c105: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.025000000000000005);
-            let c106: T = c104 - c105;
-            let c107: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.015000000000000003);
-            let c108: T = c106 - c107;
-            let c109: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.005000000000000001);
-            let c110: T = c108 - c109;
-            let c111: T = c99 - c19;
-            let c112: T = c111 - c45;
-            let c113: T = c112 - c75;
-            let c114: T = c3 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-            let c115: T = c113 - c114;
-            let c116: T = c110 - c100;
-            let c118: T = c116
+            let c88: T = c66 + c87;
+            let c91: T = <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004)
+                * c85;
+            let c92: T = c68 + c91;
+            let c95: T = <T as ::mpc_runtime::Scalar>::constant(0.10000000000000002)
+                * c85;
+            let c96: T = c15 + c95;
+            let c98: T = c71 - c73;
+            let c99: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c98;
+            let c100: T = c88 + c99;
+            let c102: T = c92 + c99;
+            let c104: T = c96 + c99;
+            let c106: T = self.obs[3usize][0usize];
+            let c107: T = self.obs[3usize][1usize];
+            let c108: T = reference.track[3usize][0usize];
+            let c109: T = reference.track[3usize][1usize];
+            let c124: T = c106 - c108;
+            let c126: T = c124
                 * <T as ::mpc_runtime::Scalar>::constant(0.7000000000000001);
-            let c119: T = c92 + c118;
-            let c122: T = <T as ::mpc_runtime::Scalar>::constant(0.5000000000000001)
-                * c116;
-            let c123: T = c94 + c122;
-            let c126: T = <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004)
-                * c116;
-            let c127: T = c96 + c126;
-            let c130: T = <T as ::mpc_runtime::Scalar>::constant(0.10000000000000002)
-                * c116;
-            let c131: T = c9 + c130;
-            let c133: T = c115 - c101;
-            let c134: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c133;
-            let c135: T = c119 + c134;
-            let c137: T = c123 + c134;
-            let c139: T = c127 + c134;
-            let c141: T = c131 + c134;
-            let c143: T = self.obs[4usize][0usize];
-            let c144: T = self.obs[4usize][1usize];
-            let c145: T = reference.track[4usize][0usize];
-            let c146: T = reference.track[4usize][1usize];
-            let c148: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.045000000000000005);
-            let c149: T = c143 - c148;
-            let c150: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.035);
-            let c151: T = c149 - c150;
-            let c152: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.025000000000000005);
-            let c153: T = c151 - c152;
-            let c154: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004);
-            let c155: T = c153 - c154;
-            let c156: T = c144 - c19;
-            let c157: T = c156 - c45;
-            let c158: T = c157 - c75;
-            let c159: T = c3 * <T as ::mpc_runtime::Scalar>::constant(0.2);
-            let c160: T = c158 - c159;
-            let c161: T = c155 - c145;
-            let c163: T = c161
+            let c127: T = c100 + c126;
+            let c130: T = <T as ::mpc_runtime::Scalar>::constant(0.5000000000000001)
+                * c124;
+            let c131: T = c102 + c130;
+            let c134: T = <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004)
+                * c124;
+            let c135: T = c104 + c134;
+            let c138: T = <T as ::mpc_runtime::Scalar>::constant(0.10000000000000002)
+                * c124;
+            let c139: T = c17 + c138;
+            let c141: T = c107 - c109;
+            let c142: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c141;
+            let c143: T = c127 + c142;
+            let c145: T = c131 + c142;
+            let c147: T = c135 + c142;
+            let c149: T = c139 + c142;
+            let c151: T = self.obs[4usize][0usize];
+            let c152: T = self.obs[4usize][1usize];
+            let c153: T = reference.track[4usize][0usize];
+            let c154: T = reference.track[4usize][1usize];
+            let c168: T = c151 - c153;
+            let c170: T = c168
                 * <T as ::mpc_runtime::Scalar>::constant(0.9000000000000001);
-            let c164: T = c135 + c163;
-            let c167: T = <T as ::mpc_runtime::Scalar>::constant(0.7000000000000001)
-                * c161;
-            let c168: T = c137 + c167;
-            let c171: T = <T as ::mpc_runtime::Scalar>::constant(0.5000000000000001)
-                * c161;
-            let c172: T = c139 + c171;
-            let c175: T = c161
+            let c171: T = c143 + c170;
+            let c174: T = <T as ::mpc_runtime::Scalar>::constant(0.7000000000000001)
+                * c168;
+            let c175: T = c145 + c174;
+            let c178: T = <T as ::mpc_runtime::Scalar>::constant(0.5000000000000001)
+                * c168;
+            let c179: T = c147 + c178;
+            let c182: T = c168
                 * <T as ::mpc_runtime::Scalar>::constant(0.4000000000000001);
-            let c176: T = c141 + c175;
-            let c184: T = c160 - c146;
-            let c185: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c184;
-            let c186: T = c164 + c185;
-            let c188: T = c168 + c185;
-            let c190: T = c172 + c185;
-            let c193: T = c184 * <T as ::mpc_runtime::Scalar>::constant(0.4);
-            let c194: T = c176 + c193;
-            let c201: T = self.obs[5usize][0usize];
-            let c202: T = self.obs[5usize][1usize];
-            let c203: T = reference.track[5usize][0usize];
-            let c204: T = reference.track[5usize][1usize];
-            let c207: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.05500000000000001);
-            let c208: T = c201 - c207;
-            let c209: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.045000000000000005);
-            let c210: T = c208 - c209;
-            let c211: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.035);
-            let c212: T = c210 - c211;
-            let c213: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.04500000000000001);
-            let c214: T = c212 - c213;
-            let c215: T = c202 - c19;
-            let c216: T = c215 - c45;
-            let c217: T = c216 - c75;
-            let c218: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004);
-            let c219: T = c217 - c218;
-            let c220: T = c214 - c203;
-            let c222: T = c220 * <T as ::mpc_runtime::Scalar>::constant(1.1);
-            let c223: T = c186 + c222;
-            let c226: T = <T as ::mpc_runtime::Scalar>::constant(0.9000000000000001)
-                * c220;
-            let c227: T = c188 + c226;
-            let c230: T = <T as ::mpc_runtime::Scalar>::constant(0.7000000000000001)
-                * c220;
-            let c231: T = c190 + c230;
-            let c235: T = c220
+            let c183: T = c149 + c182;
+            let c191: T = c152 - c154;
+            let c192: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c191;
+            let c193: T = c171 + c192;
+            let c195: T = c175 + c192;
+            let c197: T = c179 + c192;
+            let c200: T = c191 * <T as ::mpc_runtime::Scalar>::constant(0.4);
+            let c201: T = c183 + c200;
+            let c208: T = self.obs[5usize][0usize];
+            let c209: T = self.obs[5usize][1usize];
+            let c210: T = reference.track[5usize][0usize];
+            let c211: T = reference.track[5usize][1usize];
+            let c227: T = c208 - c210;
+            let c229: T = c227 * <T as ::mpc_runtime::Scalar>::constant(1.1);
+            let c230: T = c193 + c229;
+            let c233: T = <T as ::mpc_runtime::Scalar>::constant(0.9000000000000001)
+                * c227;
+            let c234: T = c195 + c233;
+            let c237: T = <T as ::mpc_runtime::Scalar>::constant(0.7000000000000001)
+                * c227;
+            let c238: T = c197 + c237;
+            let c242: T = c227
                 * <T as ::mpc_runtime::Scalar>::constant(0.9000000000000002);
-            let c236: T = c194 + c235;
-            let c245: T = c219 - c204;
-            let c246: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c245;
-            let c247: T = c223 + c246;
-            let c249: T = c227 + c246;
-            let c251: T = c231 + c246;
-            let c254: T = c245
+            let c243: T = c201 + c242;
+            let c252: T = c209 - c211;
+            let c253: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c252;
+            let c254: T = c230 + c253;
+            let c256: T = c234 + c253;
+            let c258: T = c238 + c253;
+            let c261: T = c252
                 * <T as ::mpc_runtime::Scalar>::constant(0.6000000000000001);
-            let c255: T = c236 + c254;
-            let c262: T = self.obs[6usize][0usize];
-            let c263: T = self.obs[6usize][1usize];
-            let c264: T = reference.track[6usize][0usize];
-            let c265: T = reference.track[6usize][1usize];
-            let c269: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.065);
-            let c270: T = c262 - c269;
-            let c271: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.05500000000000001);
-            let c272: T = c270 - c271;
-            let c273: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.045000000000000005);
-            let c274: T = c272 - c273;
-            let c275: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.08000000000000002);
-            let c276: T = c274 - c275;
-            let c277: T = c263 - c19;
-            let c278: T = c277 - c45;
-            let c279: T = c278 - c75;
-            let c280: T = c3 * <T as ::mpc_runtime::Scalar>::constant(0.4);
-            let c281: T = c279 - c280;
-            let c282: T = c276 - c264;
-            let c284: T = c282 * <T as ::mpc_runtime::Scalar>::constant(1.3);
-            let c285: T = c247 + c284;
-            let c288: T = <T as ::mpc_runtime::Scalar>::constant(1.1) * c282;
-            let c289: T = c249 + c288;
-            let c291: T = <T as ::mpc_runtime::Scalar>::constant(0.9000000000000001)
-                * c282;
-            let c292: T = c251 + c291;
-            let c296: T = c282
+            let c262: T = c243 + c261;
+            let c269: T = self.obs[6usize][0usize];
+            let c270: T = self.obs[6usize][1usize];
+            let c271: T = reference.track[6usize][0usize];
+            let c272: T = reference.track[6usize][1usize];
+            let c289: T = c269 - c271;
+            let c291: T = c289 * <T as ::mpc_runtime::Scalar>::constant(1.3);
+            let c292: T = c254 + c291;
+            let c295: T = <T as ::mpc_runtime::Scalar>::constant(1.1) * c289;
+            let c296: T = c256 + c295;
+            let c298: T = <T as ::mpc_runtime::Scalar>::constant(0.9000000000000001)
+                * c289;
+            let c299: T = c258 + c298;
+            let c303: T = c289
                 * <T as ::mpc_runtime::Scalar>::constant(1.6000000000000003);
-            let c297: T = c255 + c296;
-            let c306: T = c281 - c265;
-            let c307: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c306;
-            let c308: T = c285 + c307;
-            let c310: T = c289 + c307;
-            let c312: T = c292 + c307;
-            let c315: T = c306 * <T as ::mpc_runtime::Scalar>::constant(0.8);
-            let c316: T = c297 + c315;
-            let c322: T = self.obs[7usize][0usize];
-            let c323: T = self.obs[7usize][1usize];
-            let c324: T = reference.track[7usize][0usize];
-            let c325: T = reference.track[7usize][1usize];
-            let c329: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.07500000000000001);
-            let c330: T = c322 - c329;
-            let c331: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.065);
-            let c332: T = c330 - c331;
-            let c333: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.05500000000000001);
-            let c334: T = c332 - c333;
-            let c335: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.12500000000000003);
-            let c336: T = c334 - c335;
-            let c337: T = c323 - c19;
-            let c338: T = c337 - c45;
-            let c339: T = c338 - c75;
-            let c340: T = c3 * <T as ::mpc_runtime::Scalar>::constant(0.5);
-            let c341: T = c339 - c340;
-            let c342: T = c336 - c324;
-            let c344: T = c342
+            let c304: T = c262 + c303;
+            let c313: T = c270 - c272;
+            let c314: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c313;
+            let c315: T = c292 + c314;
+            let c317: T = c296 + c314;
+            let c319: T = c299 + c314;
+            let c322: T = c313 * <T as ::mpc_runtime::Scalar>::constant(0.8);
+            let c323: T = c304 + c322;
+            let c329: T = self.obs[7usize][0usize];
+            let c330: T = self.obs[7usize][1usize];
+            let c331: T = reference.track[7usize][0usize];
+            let c332: T = reference.track[7usize][1usize];
+            let c349: T = c329 - c331;
+            let c351: T = c349
                 * <T as ::mpc_runtime::Scalar>::constant(1.5000000000000002);
-            let c345: T = c308 + c344;
-            let c348: T = <T as ::mpc_runtime::Scalar>::constant(1.3) * c342;
-            let c349: T = c310 + c348;
-            let c352: T = <T as ::mpc_runtime::Scalar>::constant(1.1) * c342;
-            let c353: T = c312 + c352;
-            let c356: T = c342
+            let c352: T = c315 + c351;
+            let c355: T = <T as ::mpc_runtime::Scalar>::constant(1.3) * c349;
+            let c356: T = c317 + c355;
+            let c359: T = <T as ::mpc_runtime::Scalar>::constant(1.1) * c349;
+            let c360: T = c319 + c359;
+            let c363: T = c349
                 * <T as ::mpc_runtime::Scalar>::constant(2.5000000000000004);
-            let c357: T = c316 + c356;
-            let c366: T = c341 - c325;
-            let c367: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c366;
-            let c368: T = c345 + c367;
-            let c370: T = c349 + c367;
-            let c372: T = c353 + c367;
-            let c374: T = c357 + c366;
-            let c379: T = self.obs[8usize][0usize];
-            let c380: T = self.obs[8usize][1usize];
-            let c381: T = reference.track[8usize][0usize];
-            let c382: T = reference.track[8usize][1usize];
-            let c387: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.08500000000000002);
-            let c388: T = c379 - c387;
-            let c389: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.07500000000000001);
-            let c390: T = c388 - c389;
-            let c391: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.065);
-            let c392: T = c390 - c391;
-            let c393: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.18000000000000005);
-            let c394: T = c392 - c393;
-            let c395: T = c380 - c19;
-            let c396: T = c395 - c45;
-            let c397: T = c396 - c75;
-            let c398: T = c3 * <T as ::mpc_runtime::Scalar>::constant(0.6);
-            let c399: T = c397 - c398;
-            let c400: T = c394 - c381;
-            let c402: T = c400
+            let c364: T = c323 + c363;
+            let c373: T = c330 - c332;
+            let c374: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c373;
+            let c375: T = c352 + c374;
+            let c377: T = c356 + c374;
+            let c379: T = c360 + c374;
+            let c381: T = c364 + c373;
+            let c386: T = self.obs[8usize][0usize];
+            let c387: T = self.obs[8usize][1usize];
+            let c388: T = reference.track[8usize][0usize];
+            let c389: T = reference.track[8usize][1usize];
+            let c407: T = c386 - c388;
+            let c409: T = c407
                 * <T as ::mpc_runtime::Scalar>::constant(1.7000000000000004);
-            let c403: T = c368 + c402;
-            let c406: T = <T as ::mpc_runtime::Scalar>::constant(1.5000000000000002)
-                * c400;
-            let c407: T = c370 + c406;
-            let c410: T = <T as ::mpc_runtime::Scalar>::constant(1.3) * c400;
-            let c411: T = c372 + c410;
-            let c415: T = c400
+            let c410: T = c375 + c409;
+            let c413: T = <T as ::mpc_runtime::Scalar>::constant(1.5000000000000002)
+                * c407;
+            let c414: T = c377 + c413;
+            let c417: T = <T as ::mpc_runtime::Scalar>::constant(1.3) * c407;
+            let c418: T = c379 + c417;
+            let c422: T = c407
                 * <T as ::mpc_runtime::Scalar>::constant(3.600000000000001);
-            let c416: T = c374 + c415;
-            let c425: T = c399 - c382;
-            let c426: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c425;
-            let c427: T = c403 + c426;
-            let c429: T = c407 + c426;
-            let c431: T = c411 + c426;
-            let c434: T = c425 * <T as ::mpc_runtime::Scalar>::constant(1.2);
-            let c435: T = c416 + c434;
-            let c442: T = self.obs[9usize][0usize];
-            let c443: T = self.obs[9usize][1usize];
-            let c444: T = reference.track[9usize][0usize];
-            let c445: T = reference.track[9usize][1usize];
-            let c450: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.09500000000000003);
-            let c451: T = c442 - c450;
-            let c452: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.08500000000000002);
-            let c453: T = c451 - c452;
-            let c454: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.07500000000000001);
-            let c455: T = c453 - c454;
-            let c456: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.24500000000000005);
-            let c457: T = c455 - c456;
-            let c458: T = c443 - c19;
-            let c459: T = c458 - c45;
-            let c460: T = c459 - c75;
-            let c461: T = c3 * <T as ::mpc_runtime::Scalar>::constant(0.7);
-            let c462: T = c460 - c461;
-            let c463: T = c457 - c444;
-            let c465: T = c463
+            let c423: T = c381 + c422;
+            let c432: T = c387 - c389;
+            let c433: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c432;
+            let c434: T = c410 + c433;
+            let c436: T = c414 + c433;
+            let c438: T = c418 + c433;
+            let c441: T = c432 * <T as ::mpc_runtime::Scalar>::constant(1.2);
+            let c442: T = c423 + c441;
+            let c449: T = self.obs[9usize][0usize];
+            let c450: T = self.obs[9usize][1usize];
+            let c451: T = reference.track[9usize][0usize];
+            let c452: T = reference.track[9usize][1usize];
+            let c470: T = c449 - c451;
+            let c472: T = c470
                 * <T as ::mpc_runtime::Scalar>::constant(1.9000000000000006);
-            let c466: T = c427 + c465;
-            let c469: T = <T as ::mpc_runtime::Scalar>::constant(1.7000000000000004)
-                * c463;
-            let c470: T = c429 + c469;
-            let c473: T = <T as ::mpc_runtime::Scalar>::constant(1.5000000000000002)
-                * c463;
-            let c474: T = c431 + c473;
-            let c478: T = c463
+            let c473: T = c434 + c472;
+            let c476: T = <T as ::mpc_runtime::Scalar>::constant(1.7000000000000004)
+                * c470;
+            let c477: T = c436 + c476;
+            let c480: T = <T as ::mpc_runtime::Scalar>::constant(1.5000000000000002)
+                * c470;
+            let c481: T = c438 + c480;
+            let c485: T = c470
                 * <T as ::mpc_runtime::Scalar>::constant(4.900000000000001);
-            let c479: T = c435 + c478;
-            let c488: T = c462 - c445;
-            let c489: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c488;
-            let c490: T = c466 + c489;
-            let c492: T = c470 + c489;
-            let c494: T = c474 + c489;
-            let c497: T = c488 * <T as ::mpc_runtime::Scalar>::constant(1.4);
-            let c498: T = c479 + c497;
-            let c504: T = self.obs[10usize][0usize];
-            let c505: T = self.obs[10usize][1usize];
-            let c506: T = reference.track[10usize][0usize];
-            let c507: T = reference.track[10usize][1usize];
-            let c511: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.10500000000000004);
-            let c512: T = c504 - c511;
-            let c513: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.09500000000000003);
-            let c514: T = c512 - c513;
-            let c515: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.08500000000000002);
-            let c516: T = c514 - c515;
-            let c517: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.32000000000000006);
-            let c518: T = c516 - c517;
-            let c519: T = c505 - c19;
-            let c520: T = c519 - c45;
-            let c521: T = c520 - c75;
-            let c522: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.7999999999999999);
-            let c523: T = c521 - c522;
-            let c524: T = c518 - c506;
-            let c526: T = c524
+            let c486: T = c442 + c485;
+            let c495: T = c450 - c452;
+            let c496: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c495;
+            let c497: T = c473 + c496;
+            let c499: T = c477 + c496;
+            let c501: T = c481 + c496;
+            let c504: T = c495 * <T as ::mpc_runtime::Scalar>::constant(1.4);
+            let c505: T = c486 + c504;
+            let c511: T = self.obs[10usize][0usize];
+            let c512: T = self.obs[10usize][1usize];
+            let c513: T = reference.track[10usize][0usize];
+            let c514: T = reference.track[10usize][1usize];
+            let c531: T = c511 - c513;
+            let c533: T = c531
                 * <T as ::mpc_runtime::Scalar>::constant(2.1000000000000005);
-            let c527: T = c490 + c526;
-            let c530: T = <T as ::mpc_runtime::Scalar>::constant(1.9000000000000006)
-                * c524;
-            let c531: T = c492 + c530;
-            let c534: T = <T as ::mpc_runtime::Scalar>::constant(1.7000000000000004)
-                * c524;
-            let c535: T = c494 + c534;
-            let c539: T = c524
+            let c534: T = c497 + c533;
+            let c537: T = <T as ::mpc_runtime::Scalar>::constant(1.9000000000000006)
+                * c531;
+            let c538: T = c499 + c537;
+            let c541: T = <T as ::mpc_runtime::Scalar>::constant(1.7000000000000004)
+                * c531;
+            let c542: T = c501 + c541;
+            let c546: T = c531
                 * <T as ::mpc_runtime::Scalar>::constant(6.400000000000001);
-            let c540: T = c498 + c539;
-            let c549: T = c523 - c507;
-            let c550: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c549;
-            let c551: T = c527 + c550;
-            let c553: T = c531 + c550;
-            let c555: T = c535 + c550;
-            let c558: T = c549
+            let c547: T = c505 + c546;
+            let c556: T = c512 - c514;
+            let c557: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c556;
+            let c558: T = c534 + c557;
+            let c560: T = c538 + c557;
+            let c562: T = c542 + c557;
+            let c565: T = c556
                 * <T as ::mpc_runtime::Scalar>::constant(1.5999999999999999);
-            let c559: T = c540 + c558;
-            let c566: T = self.obs[11usize][0usize];
-            let c567: T = self.obs[11usize][1usize];
-            let c568: T = reference.track[11usize][0usize];
-            let c569: T = reference.track[11usize][1usize];
-            let c574: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.11500000000000005);
-            let c575: T = c566 - c574;
-            let c576: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.10500000000000004);
-            let c577: T = c575 - c576;
-            let c578: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.09500000000000003);
-            let c579: T = c577 - c578;
-            let c580: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.4050000000000001);
-            let c581: T = c579 - c580;
-            let c582: T = c567 - c19;
-            let c583: T = c582 - c45;
-            let c584: T = c583 - c75;
-            let c585: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.8999999999999999);
-            let c586: T = c584 - c585;
-            let c587: T = c581 - c568;
-            let c589: T = c587
+            let c566: T = c547 + c565;
+            let c573: T = self.obs[11usize][0usize];
+            let c574: T = self.obs[11usize][1usize];
+            let c575: T = reference.track[11usize][0usize];
+            let c576: T = reference.track[11usize][1usize];
+            let c594: T = c573 - c575;
+            let c596: T = c594
                 * <T as ::mpc_runtime::Scalar>::constant(2.3000000000000007);
-            let c590: T = c551 + c589;
-            let c593: T = <T as ::mpc_runtime::Scalar>::constant(2.1000000000000005)
-                * c587;
-            let c594: T = c553 + c593;
-            let c597: T = <T as ::mpc_runtime::Scalar>::constant(1.9000000000000006)
-                * c587;
-            let c598: T = c555 + c597;
-            let c602: T = c587
+            let c597: T = c558 + c596;
+            let c600: T = <T as ::mpc_runtime::Scalar>::constant(2.1000000000000005)
+                * c594;
+            let c601: T = c560 + c600;
+            let c604: T = <T as ::mpc_runtime::Scalar>::constant(1.9000000000000006)
+                * c594;
+            let c605: T = c562 + c604;
+            let c609: T = c594
                 * <T as ::mpc_runtime::Scalar>::constant(8.100000000000001);
-            let c603: T = c559 + c602;
-            let c612: T = c586 - c569;
-            let c613: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c612;
-            let c614: T = c590 + c613;
-            let c616: T = c594 + c613;
-            let c618: T = c598 + c613;
-            let c621: T = c612
+            let c610: T = c566 + c609;
+            let c619: T = c574 - c576;
+            let c620: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c619;
+            let c621: T = c597 + c620;
+            let c623: T = c601 + c620;
+            let c625: T = c605 + c620;
+            let c628: T = c619
                 * <T as ::mpc_runtime::Scalar>::constant(1.7999999999999998);
-            let c622: T = c603 + c621;
-            let c629: T = self.obs[12usize][0usize];
-            let c630: T = self.obs[12usize][1usize];
-            let c631: T = reference.track[12usize][0usize];
-            let c632: T = reference.track[12usize][1usize];
-            let c637: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.12500000000000006);
-            let c638: T = c629 - c637;
-            let c639: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.11500000000000005);
-            let c640: T = c638 - c639;
-            let c641: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.10500000000000004);
-            let c642: T = c640 - c641;
-            let c643: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.5000000000000001);
-            let c644: T = c642 - c643;
-            let c645: T = c630 - c19;
-            let c646: T = c645 - c45;
-            let c647: T = c646 - c75;
-            let c648: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.9999999999999999);
-            let c649: T = c647 - c648;
-            let c650: T = c644 - c631;
-            let c652: T = c650
+            let c629: T = c610 + c628;
+            let c636: T = self.obs[12usize][0usize];
+            let c637: T = self.obs[12usize][1usize];
+            let c638: T = reference.track[12usize][0usize];
+            let c639: T = reference.track[12usize][1usize];
+            let c657: T = c636 - c638;
+            let c659: T = c657
                 * <T as ::mpc_runtime::Scalar>::constant(2.500000000000001);
-            let c653: T = c614 + c652;
-            let c656: T = <T as ::mpc_runtime::Scalar>::constant(2.3000000000000007)
-                * c650;
-            let c657: T = c616 + c656;
-            let c660: T = <T as ::mpc_runtime::Scalar>::constant(2.1000000000000005)
-                * c650;
-            let c661: T = c618 + c660;
-            let c665: T = c650
+            let c660: T = c621 + c659;
+            let c663: T = <T as ::mpc_runtime::Scalar>::constant(2.3000000000000007)
+                * c657;
+            let c664: T = c623 + c663;
+            let c667: T = <T as ::mpc_runtime::Scalar>::constant(2.1000000000000005)
+                * c657;
+            let c668: T = c625 + c667;
+            let c672: T = c657
                 * <T as ::mpc_runtime::Scalar>::constant(10.000000000000002);
-            let c666: T = c622 + c665;
-            let c675: T = c649 - c632;
-            let c676: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c675;
-            let c677: T = c653 + c676;
-            let c679: T = c657 + c676;
-            let c681: T = c661 + c676;
-            let c684: T = c675
+            let c673: T = c629 + c672;
+            let c682: T = c637 - c639;
+            let c683: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c682;
+            let c684: T = c660 + c683;
+            let c686: T = c664 + c683;
+            let c688: T = c668 + c683;
+            let c691: T = c682
                 * <T as ::mpc_runtime::Scalar>::constant(1.9999999999999998);
-            let c685: T = c666 + c684;
-            let c692: T = self.obs[13usize][0usize];
-            let c693: T = self.obs[13usize][1usize];
-            let c694: T = reference.track[13usize][0usize];
-            let c695: T = reference.track[13usize][1usize];
-            let c700: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.13500000000000006);
-            let c701: T = c692 - c700;
-            let c702: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.12500000000000006);
-            let c703: T = c701 - c702;
-            let c704: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.11500000000000005);
-            let c705: T = c703 - c704;
-            let c706: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.6050000000000001);
-            let c707: T = c705 - c706;
-            let c708: T = c693 - c19;
-            let c709: T = c708 - c45;
-            let c710: T = c709 - c75;
-            let c711: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(1.0999999999999999);
-            let c712: T = c710 - c711;
-            let c713: T = c707 - c694;
-            let c715: T = c713
+            let c692: T = c673 + c691;
+            let c699: T = self.obs[13usize][0usize];
+            let c700: T = self.obs[13usize][1usize];
+            let c701: T = reference.track[13usize][0usize];
+            let c702: T = reference.track[13usize][1usize];
+            let c720: T = c699 - c701;
+            let c722: T = c720
                 * <T as ::mpc_runtime::Scalar>::constant(2.700000000000001);
-            let c716: T = c677 + c715;
-            let c719: T = <T as ::mpc_runtime::Scalar>::constant(2.500000000000001)
-                * c713;
-            let c720: T = c679 + c719;
-            let c723: T = <T as ::mpc_runtime::Scalar>::constant(2.3000000000000007)
-                * c713;
-            let c724: T = c681 + c723;
-            let c728: T = c713
+            let c723: T = c684 + c722;
+            let c726: T = <T as ::mpc_runtime::Scalar>::constant(2.500000000000001)
+                * c720;
+            let c727: T = c686 + c726;
+            let c730: T = <T as ::mpc_runtime::Scalar>::constant(2.3000000000000007)
+                * c720;
+            let c731: T = c688 + c730;
+            let c735: T = c720
                 * <T as ::mpc_runtime::Scalar>::constant(12.100000000000001);
-            let c729: T = c685 + c728;
-            let c738: T = c712 - c695;
-            let c739: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c738;
-            let c740: T = c716 + c739;
-            let c742: T = c720 + c739;
-            let c744: T = c724 + c739;
-            let c747: T = c738
+            let c736: T = c692 + c735;
+            let c745: T = c700 - c702;
+            let c746: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c745;
+            let c747: T = c723 + c746;
+            let c749: T = c727 + c746;
+            let c751: T = c731 + c746;
+            let c754: T = c745
                 * <T as ::mpc_runtime::Scalar>::constant(2.1999999999999997);
-            let c748: T = c729 + c747;
-            let c755: T = self.obs[14usize][0usize];
-            let c756: T = self.obs[14usize][1usize];
-            let c757: T = reference.track[14usize][0usize];
-            let c758: T = reference.track[14usize][1usize];
-            let c763: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.14500000000000007);
-            let c764: T = c755 - c763;
-            let c765: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.13500000000000006);
-            let c766: T = c764 - c765;
-            let c767: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.12500000000000006);
-            let c768: T = c766 - c767;
-            let c769: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.7200000000000001);
-            let c770: T = c768 - c769;
-            let c771: T = c756 - c19;
-            let c772: T = c771 - c45;
-            let c773: T = c772 - c75;
-            let c774: T = c3 * <T as ::mpc_runtime::Scalar>::constant(1.2);
-            let c775: T = c773 - c774;
-            let c776: T = c770 - c757;
-            let c778: T = c776
+            let c755: T = c736 + c754;
+            let c762: T = self.obs[14usize][0usize];
+            let c763: T = self.obs[14usize][1usize];
+            let c764: T = reference.track[14usize][0usize];
+            let c765: T = reference.track[14usize][1usize];
+            let c783: T = c762 - c764;
+            let c785: T = c783
                 * <T as ::mpc_runtime::Scalar>::constant(2.9000000000000012);
-            let c779: T = c740 + c778;
-            let c782: T = <T as ::mpc_runtime::Scalar>::constant(2.700000000000001)
-                * c776;
-            let c783: T = c742 + c782;
-            let c786: T = <T as ::mpc_runtime::Scalar>::constant(2.500000000000001)
-                * c776;
-            let c787: T = c744 + c786;
-            let c791: T = c776
+            let c786: T = c747 + c785;
+            let c789: T = <T as ::mpc_runtime::Scalar>::constant(2.700000000000001)
+                * c783;
+            let c790: T = c749 + c789;
+            let c793: T = <T as ::mpc_runtime::Scalar>::constant(2.500000000000001)
+                * c783;
+            let c794: T = c751 + c793;
+            let c798: T = c783
                 * <T as ::mpc_runtime::Scalar>::constant(14.400000000000002);
-            let c792: T = c748 + c791;
-            let c801: T = c775 - c758;
-            let c802: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c801;
-            let c803: T = c779 + c802;
-            let c805: T = c783 + c802;
-            let c807: T = c787 + c802;
-            let c810: T = c801 * <T as ::mpc_runtime::Scalar>::constant(2.4);
-            let c811: T = c792 + c810;
-            let c818: T = self.obs[15usize][0usize];
-            let c819: T = self.obs[15usize][1usize];
-            let c820: T = reference.track[15usize][0usize];
-            let c821: T = reference.track[15usize][1usize];
-            let c825: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.15500000000000008);
-            let c826: T = c818 - c825;
-            let c827: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.14500000000000007);
-            let c828: T = c826 - c827;
-            let c829: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.13500000000000006);
-            let c830: T = c828 - c829;
-            let c831: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.8450000000000001);
-            let c832: T = c830 - c831;
-            let c833: T = c819 - c19;
-            let c834: T = c833 - c45;
-            let c835: T = c834 - c75;
-            let c836: T = c3 * <T as ::mpc_runtime::Scalar>::constant(1.3);
-            let c837: T = c835 - c836;
-            let c838: T = c832 - c820;
-            let c840: T = c838
+            let c799: T = c755 + c798;
+            let c808: T = c763 - c765;
+            let c809: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c808;
+            let c810: T = c786 + c809;
+            let c812: T = c790 + c809;
+            let c814: T = c794 + c809;
+            let c817: T = c808 * <T as ::mpc_runtime::Scalar>::constant(2.4);
+            let c818: T = c799 + c817;
+            let c825: T = self.obs[15usize][0usize];
+            let c826: T = self.obs[15usize][1usize];
+            let c827: T = reference.track[15usize][0usize];
+            let c828: T = reference.track[15usize][1usize];
+            let c845: T = c825 - c827;
+            let c847: T = c845
                 * <T as ::mpc_runtime::Scalar>::constant(3.1000000000000014);
-            let c841: T = c803 + c840;
-            let c844: T = <T as ::mpc_runtime::Scalar>::constant(2.9000000000000012)
-                * c838;
-            let c845: T = c805 + c844;
-            let c848: T = <T as ::mpc_runtime::Scalar>::constant(2.700000000000001)
-                * c838;
-            let c849: T = c807 + c848;
-            let c853: T = c838
+            let c848: T = c810 + c847;
+            let c851: T = <T as ::mpc_runtime::Scalar>::constant(2.9000000000000012)
+                * c845;
+            let c852: T = c812 + c851;
+            let c855: T = <T as ::mpc_runtime::Scalar>::constant(2.700000000000001)
+                * c845;
+            let c856: T = c814 + c855;
+            let c860: T = c845
                 * <T as ::mpc_runtime::Scalar>::constant(16.900000000000002);
-            let c854: T = c811 + c853;
-            let c863: T = c837 - c821;
-            let c864: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c863;
-            let c865: T = c841 + c864;
-            let c867: T = c845 + c864;
-            let c869: T = c849 + c864;
-            let c872: T = c863 * <T as ::mpc_runtime::Scalar>::constant(2.6);
-            let c873: T = c854 + c872;
-            let c880: T = self.obs[16usize][0usize];
-            let c881: T = self.obs[16usize][1usize];
-            let c882: T = reference.track[16usize][0usize];
-            let c883: T = reference.track[16usize][1usize];
-            let c889: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.1650000000000001);
-            let c890: T = c880 - c889;
-            let c891: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.15500000000000008);
-            let c892: T = c890 - c891;
-            let c893: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.14500000000000007);
-            let c894: T = c892 - c893;
-            let c895: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.9800000000000001);
-            let c896: T = c894 - c895;
-            let c897: T = c881 - c19;
-            let c898: T = c897 - c45;
-            let c899: T = c898 - c75;
-            let c900: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(1.4000000000000001);
-            let c901: T = c899 - c900;
-            let c902: T = c896 - c882;
-            let c904: T = c902
+            let c861: T = c818 + c860;
+            let c870: T = c826 - c828;
+            let c871: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c870;
+            let c872: T = c848 + c871;
+            let c874: T = c852 + c871;
+            let c876: T = c856 + c871;
+            let c879: T = c870 * <T as ::mpc_runtime::Scalar>::constant(2.6);
+            let c880: T = c861 + c879;
+            let c887: T = self.obs[16usize][0usize];
+            let c888: T = self.obs[16usize][1usize];
+            let c889: T = reference.track[16usize][0usize];
+            let c890: T = reference.track[16usize][1usize];
+            let c909: T = c887 - c889;
+            let c911: T = c909
                 * <T as ::mpc_runtime::Scalar>::constant(3.3000000000000016);
-            let c905: T = c865 + c904;
-            let c908: T = <T as ::mpc_runtime::Scalar>::constant(3.1000000000000014)
-                * c902;
-            let c909: T = c867 + c908;
-            let c912: T = <T as ::mpc_runtime::Scalar>::constant(2.9000000000000012)
-                * c902;
-            let c913: T = c869 + c912;
-            let c917: T = c902 * <T as ::mpc_runtime::Scalar>::constant(19.6);
-            let c918: T = c873 + c917;
-            let c927: T = c901 - c883;
-            let c928: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c927;
-            let c929: T = c905 + c928;
-            let c931: T = c909 + c928;
-            let c933: T = c913 + c928;
-            let c936: T = c927
+            let c912: T = c872 + c911;
+            let c915: T = <T as ::mpc_runtime::Scalar>::constant(3.1000000000000014)
+                * c909;
+            let c916: T = c874 + c915;
+            let c919: T = <T as ::mpc_runtime::Scalar>::constant(2.9000000000000012)
+                * c909;
+            let c920: T = c876 + c919;
+            let c924: T = c909 * <T as ::mpc_runtime::Scalar>::constant(19.6);
+            let c925: T = c880 + c924;
+            let c934: T = c888 - c890;
+            let c935: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c934;
+            let c936: T = c912 + c935;
+            let c938: T = c916 + c935;
+            let c940: T = c920 + c935;
+            let c943: T = c934
                 * <T as ::mpc_runtime::Scalar>::constant(2.8000000000000003);
-            let c937: T = c918 + c936;
-            let c944: T = self.obs[17usize][0usize];
-            let c945: T = self.obs[17usize][1usize];
-            let c946: T = reference.track[17usize][0usize];
-            let c947: T = reference.track[17usize][1usize];
-            let c952: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.1750000000000001);
-            let c953: T = c944 - c952;
-            let c954: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.1650000000000001);
-            let c955: T = c953 - c954;
-            let c956: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.15500000000000008);
-            let c957: T = c955 - c956;
-            let c958: T = c3 * <T as ::mpc_runtime::Scalar>::constant(1.125);
-            let c959: T = c957 - c958;
-            let c960: T = c945 - c19;
-            let c961: T = c960 - c45;
-            let c962: T = c961 - c75;
-            let c963: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(1.5000000000000002);
-            let c964: T = c962 - c963;
-            let c965: T = c959 - c946;
-            let c967: T = c965
+            let c944: T = c925 + c943;
+            let c951: T = self.obs[17usize][0usize];
+            let c952: T = self.obs[17usize][1usize];
+            let c953: T = reference.track[17usize][0usize];
+            let c954: T = reference.track[17usize][1usize];
+            let c972: T = c951 - c953;
+            let c974: T = c972
                 * <T as ::mpc_runtime::Scalar>::constant(3.5000000000000018);
-            let c968: T = c929 + c967;
-            let c971: T = <T as ::mpc_runtime::Scalar>::constant(3.3000000000000016)
-                * c965;
-            let c972: T = c931 + c971;
-            let c975: T = <T as ::mpc_runtime::Scalar>::constant(3.1000000000000014)
-                * c965;
-            let c976: T = c933 + c975;
-            let c980: T = c965 * <T as ::mpc_runtime::Scalar>::constant(22.5);
-            let c981: T = c937 + c980;
-            let c990: T = c964 - c947;
-            let c991: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c990;
-            let c992: T = c968 + c991;
-            let c994: T = c972 + c991;
-            let c996: T = c976 + c991;
-            let c999: T = c990
+            let c975: T = c936 + c974;
+            let c978: T = <T as ::mpc_runtime::Scalar>::constant(3.3000000000000016)
+                * c972;
+            let c979: T = c938 + c978;
+            let c982: T = <T as ::mpc_runtime::Scalar>::constant(3.1000000000000014)
+                * c972;
+            let c983: T = c940 + c982;
+            let c987: T = c972 * <T as ::mpc_runtime::Scalar>::constant(22.5);
+            let c988: T = c944 + c987;
+            let c997: T = c952 - c954;
+            let c998: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c997;
+            let c999: T = c975 + c998;
+            let c1001: T = c979 + c998;
+            let c1003: T = c983 + c998;
+            let c1006: T = c997
                 * <T as ::mpc_runtime::Scalar>::constant(3.0000000000000004);
-            let c1000: T = c981 + c999;
-            let c1006: T = self.obs[18usize][0usize];
-            let c1007: T = self.obs[18usize][1usize];
-            let c1008: T = reference.track[18usize][0usize];
-            let c1009: T = reference.track[18usize][1usize];
-            let c1013: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.1850000000000001);
-            let c1014: T = c1006 - c1013;
-            let c1015: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.1750000000000001);
-            let c1016: T = c1014 - c1015;
-            let c1017: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.1650000000000001);
-            let c1018: T = c1016 - c1017;
-            let c1019: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(1.2799999999999998);
-            let c1020: T = c1018 - c1019;
-            let c1021: T = c1007 - c19;
-            let c1022: T = c1021 - c45;
-            let c1023: T = c1022 - c75;
-            let c1024: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(1.6000000000000003);
-            let c1025: T = c1023 - c1024;
-            let c1026: T = c1020 - c1008;
-            let c1028: T = c1026
+            let c1007: T = c988 + c1006;
+            let c1013: T = self.obs[18usize][0usize];
+            let c1014: T = self.obs[18usize][1usize];
+            let c1015: T = reference.track[18usize][0usize];
+            let c1016: T = reference.track[18usize][1usize];
+            let c1033: T = c1013 - c1015;
+            let c1035: T = c1033
                 * <T as ::mpc_runtime::Scalar>::constant(3.700000000000002);
-            let c1029: T = c992 + c1028;
-            let c1032: T = <T as ::mpc_runtime::Scalar>::constant(3.5000000000000018)
-                * c1026;
-            let c1033: T = c994 + c1032;
-            let c1036: T = <T as ::mpc_runtime::Scalar>::constant(3.3000000000000016)
-                * c1026;
-            let c1037: T = c996 + c1036;
-            let c1041: T = c1026
+            let c1036: T = c999 + c1035;
+            let c1039: T = <T as ::mpc_runtime::Scalar>::constant(3.5000000000000018)
+                * c1033;
+            let c1040: T = c1001 + c1039;
+            let c1043: T = <T as ::mpc_runtime::Scalar>::constant(3.3000000000000016)
+                * c1033;
+            let c1044: T = c1003 + c1043;
+            let c1048: T = c1033
                 * <T as ::mpc_runtime::Scalar>::constant(25.599999999999994);
-            let c1042: T = c1000 + c1041;
-            let c1051: T = c1025 - c1009;
-            let c1052: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c1051;
-            let c1053: T = c1029 + c1052;
-            let c1055: T = c1033 + c1052;
-            let c1057: T = c1037 + c1052;
-            let c1060: T = c1051
+            let c1049: T = c1007 + c1048;
+            let c1058: T = c1014 - c1016;
+            let c1059: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c1058;
+            let c1060: T = c1036 + c1059;
+            let c1062: T = c1040 + c1059;
+            let c1064: T = c1044 + c1059;
+            let c1067: T = c1058
                 * <T as ::mpc_runtime::Scalar>::constant(3.2000000000000006);
-            let c1061: T = c1042 + c1060;
-            let c1067: T = self.obs[19usize][0usize];
-            let c1068: T = self.obs[19usize][1usize];
-            let c1069: T = reference.track[19usize][0usize];
-            let c1070: T = reference.track[19usize][1usize];
-            let c1075: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.19500000000000012);
-            let c1076: T = c1067 - c1075;
-            let c1077: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.1850000000000001);
-            let c1078: T = c1076 - c1077;
-            let c1079: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.1750000000000001);
-            let c1080: T = c1078 - c1079;
-            let c1081: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(1.4449999999999998);
-            let c1082: T = c1080 - c1081;
-            let c1083: T = c1068 - c19;
-            let c1084: T = c1083 - c45;
-            let c1085: T = c1084 - c75;
-            let c1086: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(1.7000000000000004);
-            let c1087: T = c1085 - c1086;
-            let c1088: T = c1082 - c1069;
-            let c1090: T = c1088
+            let c1068: T = c1049 + c1067;
+            let c1074: T = self.obs[19usize][0usize];
+            let c1075: T = self.obs[19usize][1usize];
+            let c1076: T = reference.track[19usize][0usize];
+            let c1077: T = reference.track[19usize][1usize];
+            let c1095: T = c1074 - c1076;
+            let c1097: T = c1095
                 * <T as ::mpc_runtime::Scalar>::constant(3.900000000000002);
-            let c1091: T = c1053 + c1090;
-            let c1094: T = <T as ::mpc_runtime::Scalar>::constant(3.700000000000002)
-                * c1088;
-            let c1095: T = c1055 + c1094;
-            let c1098: T = <T as ::mpc_runtime::Scalar>::constant(3.5000000000000018)
-                * c1088;
-            let c1099: T = c1057 + c1098;
-            let c1103: T = c1088 * <T as ::mpc_runtime::Scalar>::constant(28.9);
-            let c1104: T = c1061 + c1103;
-            let c1113: T = c1087 - c1070;
-            let c1114: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c1113;
-            let c1115: T = c1091 + c1114;
-            let c1117: T = c1095 + c1114;
-            let c1119: T = c1099 + c1114;
-            let c1122: T = c1113
+            let c1098: T = c1060 + c1097;
+            let c1101: T = <T as ::mpc_runtime::Scalar>::constant(3.700000000000002)
+                * c1095;
+            let c1102: T = c1062 + c1101;
+            let c1105: T = <T as ::mpc_runtime::Scalar>::constant(3.5000000000000018)
+                * c1095;
+            let c1106: T = c1064 + c1105;
+            let c1110: T = c1095 * <T as ::mpc_runtime::Scalar>::constant(28.9);
+            let c1111: T = c1068 + c1110;
+            let c1120: T = c1075 - c1077;
+            let c1121: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c1120;
+            let c1122: T = c1098 + c1121;
+            let c1124: T = c1102 + c1121;
+            let c1126: T = c1106 + c1121;
+            let c1129: T = c1120
                 * <T as ::mpc_runtime::Scalar>::constant(3.400000000000001);
-            let c1123: T = c1104 + c1122;
-            let c1132: T = c1088
+            let c1130: T = c1111 + c1129;
+            let c1139: T = c1095
                 * <T as ::mpc_runtime::Scalar>::constant(19.50000000000001);
-            let c1133: T = c1115 + c1132;
-            let c1137: T = c1088
+            let c1140: T = c1122 + c1139;
+            let c1144: T = c1095
                 * <T as ::mpc_runtime::Scalar>::constant(18.50000000000001);
-            let c1138: T = c1117 + c1137;
-            let c1144: T = c1088
+            let c1145: T = c1124 + c1144;
+            let c1151: T = c1095
                 * <T as ::mpc_runtime::Scalar>::constant(17.50000000000001);
-            let c1145: T = c1119 + c1144;
-            let c1153: T = c1088
+            let c1152: T = c1126 + c1151;
+            let c1160: T = c1095
                 * <T as ::mpc_runtime::Scalar>::constant(144.49999999999997);
-            let c1154: T = c1123 + c1153;
-            self.qp.g[0usize] = c1133;
-            self.qp.g[1usize] = c1138;
-            self.qp.g[2usize] = c1145;
-            self.qp.g[3usize] = c1154;
+            let c1161: T = c1130 + c1160;
+            self.qp.g[0usize] = c1140;
+            self.qp.g[1usize] = c1145;
+            self.qp.g[2usize] = c1152;
+            self.qp.g[3usize] = c1161;
+        }
+        for a in 0..4usize {
+            let mut s = <T as ::mpc_runtime::Real>::ZERO;
+            for b in 0..4usize {
+                s += self.qp.h[a][b] * self.ubar[b];
+            }
+            self.qp.g[a] -= s;
         }
         let mut lo = [-<T as ::mpc_runtime::Real>::INFINITY; 1usize];
         let mut hi = [<T as ::mpc_runtime::Real>::INFINITY; 1usize];

@@ -362,7 +362,7 @@ impl MassSpring {
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
     /// derivatives, condensing) and one prediction, counted in the macro; an SQP
     /// iteration repeats it.
-    pub const GENERATED_OPERATIONS: usize = 849usize;
+    pub const GENERATED_OPERATIONS: usize = 796usize;
     /// Whether the condensing code is unrolled over the stages (else a loop).
     pub const UNROLLED: bool = true;
     /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`.
@@ -2702,621 +2702,516 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
             let c8: T = c3 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
             let c10: T = c4 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
             let c11: T = c8 + c10;
-            let c19: T = self.obs[0usize][0usize];
-            let c20: T = self.obs[0usize][1usize];
-            let c21: T = self.obs[0usize][2usize];
-            let c23: T = reference.track[0usize][0usize];
-            let c24: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.0006250000000000001);
-            let c25: T = c19 - c24;
-            let c26: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.04975);
-            let c27: T = c20 - c26;
-            let c29: T = c0
+            let c13: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.14);
+            let c14: T = c11 + c13;
+            let c15: T = c1 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
+            let c16: T = c14 + c15;
+            let c17: T = c0 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
+            let c18: T = c8 + c17;
+            let c19: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.14);
+            let c20: T = c18 + c19;
+            let c21: T = c2 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
+            let c22: T = c20 + c21;
+            let c23: T = c8 + c15;
+            let c24: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.12000000000000001);
+            let c25: T = c23 + c24;
+            let c32: T = self.obs[0usize][0usize];
+            let c33: T = self.obs[0usize][1usize];
+            let c34: T = self.obs[0usize][2usize];
+            let c36: T = reference.track[0usize][0usize];
+            let c39: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.04975);
+            let c40: T = c33 - c39;
+            let c42: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.0012500000000000002);
-            let c30: T = c21 - c29;
-            let c31: T = c25 - c23;
-            let c34: T = c31
+            let c43: T = c34 - c42;
+            let c44: T = c32 - c36;
+            let c47: T = c44
                 * <T as ::mpc_runtime::Scalar>::constant(0.012500000000000002);
-            let c35: T = c11 + c34;
-            let c38: T = self.obs[1usize][0usize];
-            let c39: T = self.obs[1usize][1usize];
-            let c40: T = self.obs[1usize][2usize];
-            let c41: T = reference.track[1usize][0usize];
-            let c48: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.0030992812500000005);
-            let c49: T = c38 - c48;
-            let c50: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.0006250000000000001);
-            let c51: T = c49 - c50;
-            let c52: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.0486356);
-            let c53: T = c39 - c52;
-            let c54: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.04975);
-            let c55: T = c53 - c54;
-            let c57: T = c0
+            let c48: T = c16 + c47;
+            let c51: T = self.obs[1usize][0usize];
+            let c52: T = self.obs[1usize][1usize];
+            let c53: T = self.obs[1usize][2usize];
+            let c54: T = reference.track[1usize][0usize];
+            let c65: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.0486356);
+            let c66: T = c52 - c65;
+            let c67: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.04975);
+            let c68: T = c66 - c67;
+            let c70: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.006198562500000001);
-            let c58: T = c40 - c57;
-            let c59: T = c1
+            let c71: T = c53 - c70;
+            let c72: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.0012500000000000002);
-            let c60: T = c58 - c59;
-            let c61: T = c51 - c41;
-            let c63: T = c61
+            let c73: T = c71 - c72;
+            let c74: T = c51 - c54;
+            let c76: T = c74
                 * <T as ::mpc_runtime::Scalar>::constant(0.06198562500000001);
-            let c64: T = c35 + c63;
-            let c67: T = <T as ::mpc_runtime::Scalar>::constant(0.012500000000000002)
-                * c61;
-            let c68: T = c8 + c67;
-            let c71: T = self.obs[2usize][0usize];
-            let c72: T = self.obs[2usize][1usize];
-            let c73: T = self.obs[2usize][2usize];
-            let c74: T = reference.track[2usize][0usize];
-            let c81: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.005515028248437501);
-            let c82: T = c71 - c81;
-            let c83: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.0030992812500000005);
-            let c84: T = c82 - c83;
-            let c85: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.0006250000000000001);
-            let c86: T = c84 - c85;
-            let c87: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.047298578575625);
-            let c88: T = c72 - c87;
-            let c89: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.0486356);
-            let c90: T = c88 - c89;
-            let c91: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.04975);
-            let c92: T = c90 - c91;
-            let c94: T = c0
+            let c77: T = c48 + c76;
+            let c80: T = <T as ::mpc_runtime::Scalar>::constant(0.012500000000000002)
+                * c74;
+            let c81: T = c22 + c80;
+            let c84: T = self.obs[2usize][0usize];
+            let c85: T = self.obs[2usize][1usize];
+            let c86: T = self.obs[2usize][2usize];
+            let c87: T = reference.track[2usize][0usize];
+            let c100: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.047298578575625);
+            let c101: T = c85 - c100;
+            let c102: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.0486356);
+            let c103: T = c101 - c102;
+            let c104: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.04975);
+            let c105: T = c103 - c104;
+            let c107: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.011030056496875003);
-            let c95: T = c73 - c94;
-            let c96: T = c1
+            let c108: T = c86 - c107;
+            let c109: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.006198562500000001);
-            let c97: T = c95 - c96;
-            let c98: T = c2
+            let c110: T = c108 - c109;
+            let c111: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.0012500000000000002);
-            let c99: T = c97 - c98;
-            let c100: T = c86 - c74;
-            let c102: T = c100
+            let c112: T = c110 - c111;
+            let c113: T = c84 - c87;
+            let c115: T = c113
                 * <T as ::mpc_runtime::Scalar>::constant(0.11030056496875003);
-            let c103: T = c64 + c102;
-            let c106: T = <T as ::mpc_runtime::Scalar>::constant(0.06198562500000001)
-                * c100;
-            let c107: T = c68 + c106;
-            let c110: T = <T as ::mpc_runtime::Scalar>::constant(0.012500000000000002)
-                * c100;
-            let c111: T = c8 + c110;
-            let c114: T = self.obs[3usize][0usize];
-            let c115: T = self.obs[3usize][1usize];
-            let c116: T = self.obs[3usize][2usize];
-            let c117: T = reference.track[3usize][0usize];
-            let c126: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.007861238747264299);
-            let c127: T = c114 - c126;
-            let c128: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.005515028248437501);
-            let c129: T = c127 - c128;
-            let c130: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.0037242812500000006);
-            let c131: T = c129 - c130;
-            let c132: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.045749468328031);
-            let c133: T = c115 - c132;
-            let c134: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.047298578575625);
-            let c135: T = c133 - c134;
-            let c136: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.0983856);
-            let c137: T = c135 - c136;
-            let c140: T = c0
+            let c116: T = c77 + c115;
+            let c119: T = <T as ::mpc_runtime::Scalar>::constant(0.06198562500000001)
+                * c113;
+            let c120: T = c81 + c119;
+            let c123: T = <T as ::mpc_runtime::Scalar>::constant(0.012500000000000002)
+                * c113;
+            let c124: T = c25 + c123;
+            let c127: T = self.obs[3usize][0usize];
+            let c128: T = self.obs[3usize][1usize];
+            let c129: T = self.obs[3usize][2usize];
+            let c130: T = reference.track[3usize][0usize];
+            let c145: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.045749468328031);
+            let c146: T = c128 - c145;
+            let c147: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.047298578575625);
+            let c148: T = c146 - c147;
+            let c149: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.0983856);
+            let c150: T = c148 - c149;
+            let c153: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.015722477494528597);
-            let c141: T = c116 - c140;
-            let c142: T = c1
+            let c154: T = c129 - c153;
+            let c155: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.011030056496875003);
-            let c143: T = c141 - c142;
-            let c144: T = c2
+            let c156: T = c154 - c155;
+            let c157: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.007448562500000001);
-            let c145: T = c143 - c144;
-            let c146: T = c131 - c117;
-            let c148: T = c146
+            let c158: T = c156 - c157;
+            let c159: T = c127 - c130;
+            let c161: T = c159
                 * <T as ::mpc_runtime::Scalar>::constant(0.15722477494528597);
-            let c149: T = c103 + c148;
-            let c152: T = <T as ::mpc_runtime::Scalar>::constant(0.11030056496875003)
-                * c146;
-            let c153: T = c107 + c152;
-            let c157: T = c146
+            let c162: T = c116 + c161;
+            let c165: T = <T as ::mpc_runtime::Scalar>::constant(0.11030056496875003)
+                * c159;
+            let c166: T = c120 + c165;
+            let c170: T = c159
                 * <T as ::mpc_runtime::Scalar>::constant(0.07448562500000001);
-            let c158: T = c111 + c157;
-            let c165: T = self.obs[4usize][0usize];
-            let c166: T = self.obs[4usize][1usize];
-            let c167: T = self.obs[4usize][2usize];
-            let c168: T = reference.track[4usize][0usize];
-            let c183: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.01012744824814976);
-            let c184: T = c165 - c183;
-            let c185: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.007861238747264299);
-            let c186: T = c184 - c185;
-            let c187: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.009239309498437502);
-            let c188: T = c186 - c187;
-            let c189: T = c0
+            let c171: T = c124 + c170;
+            let c178: T = self.obs[4usize][0usize];
+            let c179: T = self.obs[4usize][1usize];
+            let c180: T = self.obs[4usize][2usize];
+            let c181: T = reference.track[4usize][0usize];
+            let c202: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.04399967381754035);
-            let c190: T = c166 - c189;
-            let c191: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.045749468328031);
-            let c192: T = c190 - c191;
-            let c193: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.145684178575625);
-            let c194: T = c192 - c193;
-            let c197: T = c0
+            let c203: T = c179 - c202;
+            let c204: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.045749468328031);
+            let c205: T = c203 - c204;
+            let c206: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.145684178575625);
+            let c207: T = c205 - c206;
+            let c210: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.02025489649629952);
-            let c198: T = c167 - c197;
-            let c199: T = c1
+            let c211: T = c180 - c210;
+            let c212: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.015722477494528597);
-            let c200: T = c198 - c199;
-            let c201: T = c2
+            let c213: T = c211 - c212;
+            let c214: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.018478618996875005);
-            let c202: T = c200 - c201;
-            let c203: T = c188 - c168;
-            let c205: T = c203
+            let c215: T = c213 - c214;
+            let c216: T = c178 - c181;
+            let c218: T = c216
                 * <T as ::mpc_runtime::Scalar>::constant(0.2025489649629952);
-            let c206: T = c149 + c205;
-            let c209: T = <T as ::mpc_runtime::Scalar>::constant(0.15722477494528597)
-                * c203;
-            let c210: T = c153 + c209;
-            let c214: T = c203
+            let c219: T = c162 + c218;
+            let c222: T = <T as ::mpc_runtime::Scalar>::constant(0.15722477494528597)
+                * c216;
+            let c223: T = c166 + c222;
+            let c227: T = c216
                 * <T as ::mpc_runtime::Scalar>::constant(0.18478618996875004);
-            let c215: T = c158 + c214;
-            let c222: T = self.obs[5usize][0usize];
-            let c223: T = self.obs[5usize][1usize];
-            let c224: T = self.obs[5usize][2usize];
-            let c225: T = reference.track[5usize][0usize];
-            let c240: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.012303772710262206);
-            let c241: T = c222 - c240;
-            let c242: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.01012744824814976);
-            let c243: T = c241 - c242;
-            let c244: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.0171005482457018);
-            let c245: T = c243 - c244;
-            let c246: T = c0
+            let c228: T = c171 + c227;
+            let c235: T = self.obs[5usize][0usize];
+            let c236: T = self.obs[5usize][1usize];
+            let c237: T = self.obs[5usize][2usize];
+            let c238: T = reference.track[5usize][0usize];
+            let c259: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.042061399615608466);
-            let c247: T = c223 - c246;
-            let c248: T = c1
+            let c260: T = c236 - c259;
+            let c261: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.04399967381754035);
-            let c249: T = c247 - c248;
-            let c250: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.191433646903656);
-            let c251: T = c249 - c250;
-            let c254: T = c0
+            let c262: T = c260 - c261;
+            let c263: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.191433646903656);
+            let c264: T = c262 - c263;
+            let c267: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.024607545420524412);
-            let c255: T = c224 - c254;
-            let c256: T = c1
+            let c268: T = c237 - c267;
+            let c269: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.02025489649629952);
-            let c257: T = c255 - c256;
-            let c258: T = c2
+            let c270: T = c268 - c269;
+            let c271: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.0342010964914036);
-            let c259: T = c257 - c258;
-            let c260: T = c245 - c225;
-            let c262: T = c260
+            let c272: T = c270 - c271;
+            let c273: T = c235 - c238;
+            let c275: T = c273
                 * <T as ::mpc_runtime::Scalar>::constant(0.24607545420524413);
-            let c263: T = c206 + c262;
-            let c266: T = <T as ::mpc_runtime::Scalar>::constant(0.2025489649629952)
-                * c260;
-            let c267: T = c210 + c266;
-            let c271: T = c260
+            let c276: T = c219 + c275;
+            let c279: T = <T as ::mpc_runtime::Scalar>::constant(0.2025489649629952)
+                * c273;
+            let c280: T = c223 + c279;
+            let c284: T = c273
                 * <T as ::mpc_runtime::Scalar>::constant(0.342010964914036);
-            let c272: T = c215 + c271;
-            let c279: T = self.obs[6usize][0usize];
-            let c280: T = self.obs[6usize][1usize];
-            let c281: T = self.obs[6usize][2usize];
-            let c282: T = reference.track[6usize][0usize];
-            let c297: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.0143809476252509);
-            let c298: T = c279 - c297;
-            let c299: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.012303772710262206);
-            let c300: T = c298 - c299;
-            let c301: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.02722799649385156);
-            let c302: T = c300 - c301;
-            let c303: T = c0
+            let c285: T = c228 + c284;
+            let c292: T = self.obs[6usize][0usize];
+            let c293: T = self.obs[6usize][1usize];
+            let c294: T = self.obs[6usize][2usize];
+            let c295: T = reference.track[6usize][0usize];
+            let c316: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.039947575629067256);
-            let c304: T = c280 - c303;
-            let c305: T = c1
+            let c317: T = c293 - c316;
+            let c318: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.042061399615608466);
-            let c306: T = c304 - c305;
-            let c307: T = c2
+            let c319: T = c317 - c318;
+            let c320: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.23543332072119638);
-            let c308: T = c306 - c307;
-            let c311: T = c0
+            let c321: T = c319 - c320;
+            let c324: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.0287618952505018);
-            let c312: T = c281 - c311;
-            let c313: T = c1
+            let c325: T = c294 - c324;
+            let c326: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.024607545420524412);
-            let c314: T = c312 - c313;
-            let c315: T = c2
+            let c327: T = c325 - c326;
+            let c328: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.05445599298770312);
-            let c316: T = c314 - c315;
-            let c317: T = c302 - c282;
-            let c319: T = c317
+            let c329: T = c327 - c328;
+            let c330: T = c292 - c295;
+            let c332: T = c330
                 * <T as ::mpc_runtime::Scalar>::constant(0.287618952505018);
-            let c320: T = c263 + c319;
-            let c323: T = <T as ::mpc_runtime::Scalar>::constant(0.24607545420524413)
-                * c317;
-            let c324: T = c267 + c323;
-            let c328: T = c317
+            let c333: T = c276 + c332;
+            let c336: T = <T as ::mpc_runtime::Scalar>::constant(0.24607545420524413)
+                * c330;
+            let c337: T = c280 + c336;
+            let c341: T = c330
                 * <T as ::mpc_runtime::Scalar>::constant(0.5445599298770312);
-            let c329: T = c272 + c328;
-            let c336: T = self.obs[7usize][0usize];
-            let c337: T = self.obs[7usize][1usize];
-            let c338: T = self.obs[7usize][2usize];
-            let c339: T = reference.track[7usize][0usize];
-            let c354: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.016350363328265432);
-            let c355: T = c336 - c354;
-            let c356: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.0143809476252509);
-            let c357: T = c355 - c356;
-            let c358: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.03953176920411377);
-            let c359: T = c357 - c358;
-            let c360: T = c0
+            let c342: T = c285 + c341;
+            let c349: T = self.obs[7usize][0usize];
+            let c350: T = self.obs[7usize][1usize];
+            let c351: T = self.obs[7usize][2usize];
+            let c352: T = reference.track[7usize][0usize];
+            let c373: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.03767178011580002);
-            let c361: T = c337 - c360;
-            let c362: T = c1
+            let c374: T = c350 - c373;
+            let c375: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.039947575629067256);
-            let c363: T = c361 - c362;
-            let c364: T = c2
+            let c376: T = c374 - c375;
+            let c377: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.27749472033680483);
-            let c365: T = c363 - c364;
-            let c368: T = c0
+            let c378: T = c376 - c377;
+            let c381: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.032700726656530864);
-            let c369: T = c338 - c368;
-            let c370: T = c1
+            let c382: T = c351 - c381;
+            let c383: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.0287618952505018);
-            let c371: T = c369 - c370;
-            let c372: T = c2
+            let c384: T = c382 - c383;
+            let c385: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.07906353840822754);
-            let c373: T = c371 - c372;
-            let c374: T = c359 - c339;
-            let c376: T = c374
+            let c386: T = c384 - c385;
+            let c387: T = c349 - c352;
+            let c389: T = c387
                 * <T as ::mpc_runtime::Scalar>::constant(0.32700726656530865);
-            let c377: T = c320 + c376;
-            let c380: T = <T as ::mpc_runtime::Scalar>::constant(0.287618952505018)
-                * c374;
-            let c381: T = c324 + c380;
-            let c385: T = c374
+            let c390: T = c333 + c389;
+            let c393: T = <T as ::mpc_runtime::Scalar>::constant(0.287618952505018)
+                * c387;
+            let c394: T = c337 + c393;
+            let c398: T = c387
                 * <T as ::mpc_runtime::Scalar>::constant(0.7906353840822754);
-            let c386: T = c329 + c385;
-            let c393: T = self.obs[8usize][0usize];
-            let c394: T = self.obs[8usize][1usize];
-            let c395: T = self.obs[8usize][2usize];
-            let c396: T = reference.track[8usize][0usize];
-            let c411: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.01820409643486615);
-            let c412: T = c393 - c411;
-            let c413: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.016350363328265432);
-            let c414: T = c412 - c413;
-            let c415: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.05391271682936467);
-            let c416: T = c414 - c415;
-            let c417: T = c0
+            let c399: T = c342 + c398;
+            let c406: T = self.obs[8usize][0usize];
+            let c407: T = self.obs[8usize][1usize];
+            let c408: T = self.obs[8usize][2usize];
+            let c409: T = reference.track[8usize][0usize];
+            let c430: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.03524816081518844);
-            let c418: T = c394 - c417;
-            let c419: T = c1
+            let c431: T = c407 - c430;
+            let c432: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.03767178011580002);
-            let c420: T = c418 - c419;
-            let c421: T = c2
+            let c433: T = c431 - c432;
+            let c434: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.31744229596587215);
-            let c422: T = c420 - c421;
-            let c425: T = c0
+            let c435: T = c433 - c434;
+            let c438: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.0364081928697323);
-            let c426: T = c395 - c425;
-            let c427: T = c1
+            let c439: T = c408 - c438;
+            let c440: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.032700726656530864);
-            let c428: T = c426 - c427;
-            let c429: T = c2
+            let c441: T = c439 - c440;
+            let c442: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.10782543365872933);
-            let c430: T = c428 - c429;
-            let c431: T = c416 - c396;
-            let c433: T = c431
+            let c443: T = c441 - c442;
+            let c444: T = c406 - c409;
+            let c446: T = c444
                 * <T as ::mpc_runtime::Scalar>::constant(0.364081928697323);
-            let c434: T = c377 + c433;
-            let c437: T = <T as ::mpc_runtime::Scalar>::constant(0.32700726656530865)
-                * c431;
-            let c438: T = c381 + c437;
-            let c442: T = c431
+            let c447: T = c390 + c446;
+            let c450: T = <T as ::mpc_runtime::Scalar>::constant(0.32700726656530865)
+                * c444;
+            let c451: T = c394 + c450;
+            let c455: T = c444
                 * <T as ::mpc_runtime::Scalar>::constant(1.0782543365872934);
-            let c443: T = c386 + c442;
-            let c450: T = self.obs[9usize][0usize];
-            let c451: T = self.obs[9usize][1usize];
-            let c452: T = self.obs[9usize][2usize];
-            let c453: T = reference.track[9usize][0usize];
-            let c468: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.019934937314878193);
-            let c469: T = c450 - c468;
-            let c470: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.01820409643486615);
-            let c471: T = c469 - c470;
-            let c472: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.0702630801576301);
-            let c473: T = c471 - c472;
-            let c474: T = c0
+            let c456: T = c399 + c455;
+            let c463: T = self.obs[9usize][0usize];
+            let c464: T = self.obs[9usize][1usize];
+            let c465: T = self.obs[9usize][2usize];
+            let c466: T = reference.track[9usize][0usize];
+            let c487: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.032691354618678024);
-            let c475: T = c451 - c474;
-            let c476: T = c1
+            let c488: T = c464 - c487;
+            let c489: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.03524816081518844);
-            let c477: T = c475 - c476;
-            let c478: T = c2
+            let c490: T = c488 - c489;
+            let c491: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.35511407608167217);
-            let c479: T = c477 - c478;
-            let c482: T = c0
+            let c492: T = c490 - c491;
+            let c495: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.039869874629756386);
-            let c483: T = c452 - c482;
-            let c484: T = c1
+            let c496: T = c465 - c495;
+            let c497: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.0364081928697323);
-            let c485: T = c483 - c484;
-            let c486: T = c2
+            let c498: T = c496 - c497;
+            let c499: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.1405261603152602);
-            let c487: T = c485 - c486;
-            let c488: T = c473 - c453;
-            let c490: T = c488
+            let c500: T = c498 - c499;
+            let c501: T = c463 - c466;
+            let c503: T = c501
                 * <T as ::mpc_runtime::Scalar>::constant(0.39869874629756386);
-            let c491: T = c434 + c490;
-            let c494: T = <T as ::mpc_runtime::Scalar>::constant(0.364081928697323)
-                * c488;
-            let c495: T = c438 + c494;
-            let c499: T = c488
+            let c504: T = c447 + c503;
+            let c507: T = <T as ::mpc_runtime::Scalar>::constant(0.364081928697323)
+                * c501;
+            let c508: T = c451 + c507;
+            let c512: T = c501
                 * <T as ::mpc_runtime::Scalar>::constant(1.405261603152602);
-            let c500: T = c443 + c499;
-            let c507: T = self.obs[10usize][0usize];
-            let c508: T = self.obs[10usize][1usize];
-            let c509: T = self.obs[10usize][2usize];
-            let c510: T = reference.track[10usize][0usize];
-            let c525: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.02153641353551383);
-            let c526: T = c507 - c525;
-            let c527: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.019934937314878193);
-            let c528: T = c526 - c527;
-            let c529: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.08846717659249625);
-            let c530: T = c528 - c529;
-            let c531: T = c0
+            let c513: T = c456 + c512;
+            let c520: T = self.obs[10usize][0usize];
+            let c521: T = self.obs[10usize][1usize];
+            let c522: T = self.obs[10usize][2usize];
+            let c523: T = reference.track[10usize][0usize];
+            let c544: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.0300164062056626);
-            let c532: T = c508 - c531;
-            let c533: T = c1
+            let c545: T = c521 - c544;
+            let c546: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.032691354618678024);
-            let c534: T = c532 - c533;
-            let c535: T = c2
+            let c547: T = c545 - c546;
+            let c548: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.3903622368968606);
-            let c536: T = c534 - c535;
-            let c539: T = c0
+            let c549: T = c547 - c548;
+            let c552: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.04307282707102766);
-            let c540: T = c509 - c539;
-            let c541: T = c1
+            let c553: T = c522 - c552;
+            let c554: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.039869874629756386);
-            let c542: T = c540 - c541;
-            let c543: T = c2
+            let c555: T = c553 - c554;
+            let c556: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.1769343531849925);
-            let c544: T = c542 - c543;
-            let c545: T = c530 - c510;
-            let c547: T = c545
+            let c557: T = c555 - c556;
+            let c558: T = c520 - c523;
+            let c560: T = c558
                 * <T as ::mpc_runtime::Scalar>::constant(0.4307282707102766);
-            let c548: T = c491 + c547;
-            let c551: T = <T as ::mpc_runtime::Scalar>::constant(0.39869874629756386)
-                * c545;
-            let c552: T = c495 + c551;
-            let c556: T = c545
+            let c561: T = c504 + c560;
+            let c564: T = <T as ::mpc_runtime::Scalar>::constant(0.39869874629756386)
+                * c558;
+            let c565: T = c508 + c564;
+            let c569: T = c558
                 * <T as ::mpc_runtime::Scalar>::constant(1.769343531849925);
-            let c557: T = c500 + c556;
-            let c564: T = self.obs[11usize][0usize];
-            let c565: T = self.obs[11usize][1usize];
-            let c566: T = self.obs[11usize][2usize];
-            let c567: T = reference.track[11usize][0usize];
-            let c582: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.02300280922732615);
-            let c583: T = c564 - c582;
-            let c584: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.02153641353551383);
-            let c585: T = c583 - c584;
-            let c586: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.10840211390737445);
-            let c587: T = c585 - c586;
-            let c588: T = c0
+            let c570: T = c513 + c569;
+            let c577: T = self.obs[11usize][0usize];
+            let c578: T = self.obs[11usize][1usize];
+            let c579: T = self.obs[11usize][2usize];
+            let c580: T = reference.track[11usize][0usize];
+            let c601: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.02723868606762921);
-            let c589: T = c565 - c588;
-            let c590: T = c1
+            let c602: T = c578 - c601;
+            let c603: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.0300164062056626);
-            let c591: T = c589 - c590;
-            let c592: T = c2
+            let c604: T = c602 - c603;
+            let c605: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.4230535915155387);
-            let c593: T = c591 - c592;
-            let c596: T = c0
+            let c606: T = c604 - c605;
+            let c609: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.0460056184546523);
-            let c597: T = c566 - c596;
-            let c598: T = c1
+            let c610: T = c579 - c609;
+            let c611: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.04307282707102766);
-            let c599: T = c597 - c598;
-            let c600: T = c2
+            let c612: T = c610 - c611;
+            let c613: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.2168042278147489);
-            let c601: T = c599 - c600;
-            let c602: T = c587 - c567;
-            let c604: T = c602
+            let c614: T = c612 - c613;
+            let c615: T = c577 - c580;
+            let c617: T = c615
                 * <T as ::mpc_runtime::Scalar>::constant(0.460056184546523);
-            let c605: T = c548 + c604;
-            let c608: T = <T as ::mpc_runtime::Scalar>::constant(0.4307282707102766)
-                * c602;
-            let c609: T = c552 + c608;
-            let c613: T = c602
+            let c618: T = c561 + c617;
+            let c621: T = <T as ::mpc_runtime::Scalar>::constant(0.4307282707102766)
+                * c615;
+            let c622: T = c565 + c621;
+            let c626: T = c615
                 * <T as ::mpc_runtime::Scalar>::constant(2.168042278147489);
-            let c614: T = c557 + c613;
-            let c621: T = self.obs[12usize][0usize];
-            let c622: T = self.obs[12usize][1usize];
-            let c623: T = self.obs[12usize][2usize];
-            let c624: T = reference.track[12usize][0usize];
-            let c639: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.024329180347656545);
-            let c640: T = c621 - c639;
-            let c641: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.02300280922732615);
-            let c642: T = c640 - c641;
-            let c643: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.12993852744288828);
-            let c644: T = c642 - c643;
-            let c645: T = c0
+            let c627: T = c570 + c626;
+            let c634: T = self.obs[12usize][0usize];
+            let c635: T = self.obs[12usize][1usize];
+            let c636: T = self.obs[12usize][2usize];
+            let c637: T = reference.track[12usize][0usize];
+            let c658: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.0243738083391799);
-            let c646: T = c622 - c645;
-            let c647: T = c1
+            let c659: T = c635 - c658;
+            let c660: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.02723868606762921);
-            let c648: T = c646 - c647;
-            let c649: T = c2
+            let c661: T = c659 - c660;
+            let c662: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.4530699977212013);
-            let c650: T = c648 - c649;
-            let c653: T = c0
+            let c663: T = c661 - c662;
+            let c666: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.04865836069531309);
-            let c654: T = c623 - c653;
-            let c655: T = c1
+            let c667: T = c636 - c666;
+            let c668: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.0460056184546523);
-            let c656: T = c654 - c655;
-            let c657: T = c2
+            let c669: T = c667 - c668;
+            let c670: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.25987705488577656);
-            let c658: T = c656 - c657;
-            let c659: T = c644 - c624;
-            let c661: T = c659
+            let c671: T = c669 - c670;
+            let c672: T = c634 - c637;
+            let c674: T = c672
                 * <T as ::mpc_runtime::Scalar>::constant(0.4865836069531309);
-            let c662: T = c605 + c661;
-            let c665: T = <T as ::mpc_runtime::Scalar>::constant(0.460056184546523)
-                * c659;
-            let c666: T = c609 + c665;
-            let c670: T = c659
+            let c675: T = c618 + c674;
+            let c678: T = <T as ::mpc_runtime::Scalar>::constant(0.460056184546523)
+                * c672;
+            let c679: T = c622 + c678;
+            let c683: T = c672
                 * <T as ::mpc_runtime::Scalar>::constant(2.5987705488577655);
-            let c671: T = c614 + c670;
-            let c678: T = self.obs[13usize][0usize];
-            let c679: T = self.obs[13usize][1usize];
-            let c680: T = self.obs[13usize][2usize];
-            let c681: T = reference.track[13usize][0usize];
-            let c696: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.025511365837096175);
-            let c697: T = c678 - c696;
-            let c698: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.024329180347656545);
-            let c699: T = c697 - c698;
-            let c700: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.15294133667021442);
-            let c701: T = c699 - c700;
-            let c702: T = c0
+            let c684: T = c627 + c683;
+            let c691: T = self.obs[13usize][0usize];
+            let c692: T = self.obs[13usize][1usize];
+            let c693: T = self.obs[13usize][2usize];
+            let c694: T = reference.track[13usize][0usize];
+            let c715: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.02143754884821442);
-            let c703: T = c679 - c702;
-            let c704: T = c1
+            let c716: T = c692 - c715;
+            let c717: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.0243738083391799);
-            let c705: T = c703 - c704;
-            let c706: T = c2
+            let c718: T = c716 - c717;
+            let c719: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.48030868378883057);
-            let c707: T = c705 - c706;
-            let c710: T = c0
+            let c720: T = c718 - c719;
+            let c723: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.05102273167419235);
-            let c711: T = c680 - c710;
-            let c712: T = c1
+            let c724: T = c693 - c723;
+            let c725: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.04865836069531309);
-            let c713: T = c711 - c712;
-            let c714: T = c2
+            let c726: T = c724 - c725;
+            let c727: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.30588267334042885);
-            let c715: T = c713 - c714;
-            let c716: T = c701 - c681;
-            let c718: T = c716
+            let c728: T = c726 - c727;
+            let c729: T = c691 - c694;
+            let c731: T = c729
                 * <T as ::mpc_runtime::Scalar>::constant(0.5102273167419235);
-            let c719: T = c662 + c718;
-            let c722: T = <T as ::mpc_runtime::Scalar>::constant(0.4865836069531309)
-                * c716;
-            let c723: T = c666 + c722;
-            let c727: T = c716
+            let c732: T = c675 + c731;
+            let c735: T = <T as ::mpc_runtime::Scalar>::constant(0.4865836069531309)
+                * c729;
+            let c736: T = c679 + c735;
+            let c740: T = c729
                 * <T as ::mpc_runtime::Scalar>::constant(3.0588267334042882);
-            let c728: T = c671 + c727;
-            let c735: T = self.obs[14usize][0usize];
-            let c736: T = self.obs[14usize][1usize];
-            let c737: T = self.obs[14usize][2usize];
-            let c738: T = reference.track[14usize][0usize];
-            let c753: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.02654599468499847);
-            let c754: T = c735 - c753;
-            let c755: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.025511365837096175);
-            let c756: T = c754 - c755;
-            let c757: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.17727051701787097);
-            let c758: T = c756 - c757;
-            let c759: T = c0
+            let c741: T = c684 + c740;
+            let c748: T = self.obs[14usize][0usize];
+            let c749: T = self.obs[14usize][1usize];
+            let c750: T = self.obs[14usize][2usize];
+            let c751: T = reference.track[14usize][0usize];
+            let c772: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.018445763789283615);
-            let c760: T = c736 - c759;
-            let c761: T = c1
+            let c773: T = c749 - c772;
+            let c774: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.02143754884821442);
-            let c762: T = c760 - c761;
-            let c763: T = c2
+            let c775: T = c773 - c774;
+            let c776: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.5046824921280104);
-            let c764: T = c762 - c763;
-            let c767: T = c0
+            let c777: T = c775 - c776;
+            let c780: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.05309198936999694);
-            let c768: T = c737 - c767;
-            let c769: T = c1
+            let c781: T = c750 - c780;
+            let c782: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.05102273167419235);
-            let c770: T = c768 - c769;
-            let c771: T = c2
+            let c783: T = c781 - c782;
+            let c784: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.35454103403574194);
-            let c772: T = c770 - c771;
-            let c773: T = c758 - c738;
-            let c775: T = c773
+            let c785: T = c783 - c784;
+            let c786: T = c748 - c751;
+            let c788: T = c786
                 * <T as ::mpc_runtime::Scalar>::constant(0.5309198936999694);
-            let c776: T = c719 + c775;
-            let c779: T = <T as ::mpc_runtime::Scalar>::constant(0.5102273167419235)
-                * c773;
-            let c780: T = c723 + c779;
-            let c784: T = c773
+            let c789: T = c732 + c788;
+            let c792: T = <T as ::mpc_runtime::Scalar>::constant(0.5102273167419235)
+                * c786;
+            let c793: T = c736 + c792;
+            let c797: T = c786
                 * <T as ::mpc_runtime::Scalar>::constant(3.5454103403574195);
-            let c785: T = c728 + c784;
-            self.qp.g[0usize] = c776;
-            self.qp.g[1usize] = c780;
-            self.qp.g[2usize] = c785;
-            self.offset[0usize + 0usize] = c27;
-            self.offset[15usize + 0usize] = c27;
-            self.offset[30usize + 0usize] = c30;
-            self.offset[0usize + 1usize] = c55;
-            self.offset[15usize + 1usize] = c55;
-            self.offset[30usize + 1usize] = c60;
-            self.offset[0usize + 2usize] = c92;
-            self.offset[15usize + 2usize] = c92;
-            self.offset[30usize + 2usize] = c99;
-            self.offset[0usize + 3usize] = c137;
-            self.offset[15usize + 3usize] = c137;
-            self.offset[30usize + 3usize] = c145;
-            self.offset[0usize + 4usize] = c194;
-            self.offset[15usize + 4usize] = c194;
-            self.offset[30usize + 4usize] = c202;
-            self.offset[0usize + 5usize] = c251;
-            self.offset[15usize + 5usize] = c251;
-            self.offset[30usize + 5usize] = c259;
-            self.offset[0usize + 6usize] = c308;
-            self.offset[15usize + 6usize] = c308;
-            self.offset[30usize + 6usize] = c316;
-            self.offset[0usize + 7usize] = c365;
-            self.offset[15usize + 7usize] = c365;
-            self.offset[30usize + 7usize] = c373;
-            self.offset[0usize + 8usize] = c422;
-            self.offset[15usize + 8usize] = c422;
-            self.offset[30usize + 8usize] = c430;
-            self.offset[0usize + 9usize] = c479;
-            self.offset[15usize + 9usize] = c479;
-            self.offset[30usize + 9usize] = c487;
-            self.offset[0usize + 10usize] = c536;
-            self.offset[15usize + 10usize] = c536;
-            self.offset[30usize + 10usize] = c544;
-            self.offset[0usize + 11usize] = c593;
-            self.offset[15usize + 11usize] = c593;
-            self.offset[30usize + 11usize] = c601;
-            self.offset[0usize + 12usize] = c650;
-            self.offset[15usize + 12usize] = c650;
-            self.offset[30usize + 12usize] = c658;
-            self.offset[0usize + 13usize] = c707;
-            self.offset[15usize + 13usize] = c707;
-            self.offset[30usize + 13usize] = c715;
-            self.offset[0usize + 14usize] = c764;
-            self.offset[15usize + 14usize] = c764;
-            self.offset[30usize + 14usize] = c772;
+            let c798: T = c741 + c797;
+            self.qp.g[0usize] = c789;
+            self.qp.g[1usize] = c793;
+            self.qp.g[2usize] = c798;
+            self.offset[0usize + 0usize] = c40;
+            self.offset[15usize + 0usize] = c40;
+            self.offset[30usize + 0usize] = c43;
+            self.offset[0usize + 1usize] = c68;
+            self.offset[15usize + 1usize] = c68;
+            self.offset[30usize + 1usize] = c73;
+            self.offset[0usize + 2usize] = c105;
+            self.offset[15usize + 2usize] = c105;
+            self.offset[30usize + 2usize] = c112;
+            self.offset[0usize + 3usize] = c150;
+            self.offset[15usize + 3usize] = c150;
+            self.offset[30usize + 3usize] = c158;
+            self.offset[0usize + 4usize] = c207;
+            self.offset[15usize + 4usize] = c207;
+            self.offset[30usize + 4usize] = c215;
+            self.offset[0usize + 5usize] = c264;
+            self.offset[15usize + 5usize] = c264;
+            self.offset[30usize + 5usize] = c272;
+            self.offset[0usize + 6usize] = c321;
+            self.offset[15usize + 6usize] = c321;
+            self.offset[30usize + 6usize] = c329;
+            self.offset[0usize + 7usize] = c378;
+            self.offset[15usize + 7usize] = c378;
+            self.offset[30usize + 7usize] = c386;
+            self.offset[0usize + 8usize] = c435;
+            self.offset[15usize + 8usize] = c435;
+            self.offset[30usize + 8usize] = c443;
+            self.offset[0usize + 9usize] = c492;
+            self.offset[15usize + 9usize] = c492;
+            self.offset[30usize + 9usize] = c500;
+            self.offset[0usize + 10usize] = c549;
+            self.offset[15usize + 10usize] = c549;
+            self.offset[30usize + 10usize] = c557;
+            self.offset[0usize + 11usize] = c606;
+            self.offset[15usize + 11usize] = c606;
+            self.offset[30usize + 11usize] = c614;
+            self.offset[0usize + 12usize] = c663;
+            self.offset[15usize + 12usize] = c663;
+            self.offset[30usize + 12usize] = c671;
+            self.offset[0usize + 13usize] = c720;
+            self.offset[15usize + 13usize] = c720;
+            self.offset[30usize + 13usize] = c728;
+            self.offset[0usize + 14usize] = c777;
+            self.offset[15usize + 14usize] = c777;
+            self.offset[30usize + 14usize] = c785;
+        }
+        for a in 0..3usize {
+            let mut s = <T as ::mpc_runtime::Real>::ZERO;
+            for b in 0..3usize {
+                s += self.qp.h[a][b] * self.ubar[b];
+            }
+            self.qp.g[a] -= s;
         }
         let mut lo = [-<T as ::mpc_runtime::Real>::INFINITY; 1usize];
         let mut hi = [<T as ::mpc_runtime::Real>::INFINITY; 1usize];

@@ -388,7 +388,7 @@ impl MassSpringDamper {
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
     /// derivatives, condensing) and one prediction, counted in the macro; an SQP
     /// iteration repeats it.
-    pub const GENERATED_OPERATIONS: usize = 3134usize;
+    pub const GENERATED_OPERATIONS: usize = 2956usize;
     /// Whether the condensing code is unrolled over the stages (else a loop).
     pub const UNROLLED: bool = true;
     /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`.
@@ -5535,1234 +5535,924 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
             let c9: T = c4 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
             let c11: T = c5 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
             let c12: T = c9 + c11;
-            let c20: T = self.obs[0usize][0usize];
-            let c21: T = self.obs[0usize][1usize];
-            let c22: T = reference.track[0usize][0usize];
-            let c24: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.0012324583333333332);
-            let c25: T = c20 - c24;
-            let c26: T = c0
+            let c14: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.22000000000000003);
+            let c15: T = c12 + c14;
+            let c16: T = c1 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
+            let c17: T = c15 + c16;
+            let c18: T = c0 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
+            let c19: T = c9 + c18;
+            let c20: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.22000000000000003);
+            let c21: T = c19 + c20;
+            let c22: T = c2 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
+            let c23: T = c21 + c22;
+            let c24: T = c9 + c16;
+            let c25: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.22000000000000003);
+            let c26: T = c24 + c25;
+            let c27: T = c3 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
+            let c28: T = c26 + c27;
+            let c29: T = c9 + c22;
+            let c30: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.12000000000000001);
+            let c31: T = c29 + c30;
+            let c38: T = self.obs[0usize][0usize];
+            let c39: T = self.obs[0usize][1usize];
+            let c40: T = reference.track[0usize][0usize];
+            let c44: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.04893153333333333);
-            let c27: T = c21 - c26;
-            let c28: T = c25 - c22;
-            let c31: T = c28
+            let c45: T = c39 - c44;
+            let c46: T = c38 - c40;
+            let c49: T = c46
                 * <T as ::mpc_runtime::Scalar>::constant(0.12324583333333332);
-            let c32: T = c12 + c31;
-            let c35: T = self.obs[1usize][0usize];
-            let c36: T = self.obs[1usize][1usize];
-            let c37: T = reference.track[1usize][0usize];
-            let c45: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.003620677473510833);
-            let c46: T = c35 - c45;
-            let c47: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.0012324583333333332);
-            let c48: T = c46 - c47;
-            let c49: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.0465336487616969);
-            let c50: T = c36 - c49;
-            let c51: T = c1
+            let c50: T = c17 + c49;
+            let c53: T = self.obs[1usize][0usize];
+            let c54: T = self.obs[1usize][1usize];
+            let c55: T = reference.track[1usize][0usize];
+            let c67: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.0465336487616969);
+            let c68: T = c54 - c67;
+            let c69: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.04893153333333333);
-            let c52: T = c50 - c51;
-            let c53: T = c48 - c37;
-            let c55: T = c53
+            let c70: T = c68 - c69;
+            let c71: T = c53 - c55;
+            let c73: T = c71
                 * <T as ::mpc_runtime::Scalar>::constant(0.3620677473510833);
-            let c56: T = c32 + c55;
-            let c59: T = <T as ::mpc_runtime::Scalar>::constant(0.12324583333333332)
-                * c53;
-            let c60: T = c9 + c59;
-            let c63: T = self.obs[2usize][0usize];
-            let c64: T = self.obs[2usize][1usize];
-            let c65: T = reference.track[2usize][0usize];
-            let c73: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.005879790922517268);
-            let c74: T = c63 - c73;
-            let c75: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.003620677473510833);
-            let c76: T = c74 - c75;
-            let c77: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.0012324583333333332);
-            let c78: T = c76 - c77;
-            let c79: T = c0
+            let c74: T = c50 + c73;
+            let c77: T = <T as ::mpc_runtime::Scalar>::constant(0.12324583333333332)
+                * c71;
+            let c78: T = c23 + c77;
+            let c81: T = self.obs[2usize][0usize];
+            let c82: T = self.obs[2usize][1usize];
+            let c83: T = reference.track[2usize][0usize];
+            let c97: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.04377401419856881);
-            let c80: T = c64 - c79;
-            let c81: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.0465336487616969);
-            let c82: T = c80 - c81;
-            let c83: T = c2
+            let c98: T = c82 - c97;
+            let c99: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.0465336487616969);
+            let c100: T = c98 - c99;
+            let c101: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.04893153333333333);
-            let c84: T = c82 - c83;
-            let c85: T = c78 - c65;
-            let c87: T = c85
+            let c102: T = c100 - c101;
+            let c103: T = c81 - c83;
+            let c105: T = c103
                 * <T as ::mpc_runtime::Scalar>::constant(0.5879790922517267);
-            let c88: T = c56 + c87;
-            let c91: T = <T as ::mpc_runtime::Scalar>::constant(0.3620677473510833)
-                * c85;
-            let c92: T = c60 + c91;
-            let c95: T = <T as ::mpc_runtime::Scalar>::constant(0.12324583333333332)
-                * c85;
-            let c96: T = c9 + c95;
-            let c98: T = self.obs[3usize][0usize];
-            let c99: T = self.obs[3usize][1usize];
-            let c100: T = reference.track[3usize][0usize];
-            let c108: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.007992734168125487);
-            let c109: T = c98 - c108;
-            let c110: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.005879790922517268);
-            let c111: T = c109 - c110;
-            let c112: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.003620677473510833);
-            let c113: T = c111 - c112;
-            let c114: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.0012324583333333332);
-            let c115: T = c113 - c114;
-            let c116: T = c0
+            let c106: T = c74 + c105;
+            let c109: T = <T as ::mpc_runtime::Scalar>::constant(0.3620677473510833)
+                * c103;
+            let c110: T = c78 + c109;
+            let c113: T = <T as ::mpc_runtime::Scalar>::constant(0.12324583333333332)
+                * c103;
+            let c114: T = c28 + c113;
+            let c116: T = self.obs[3usize][0usize];
+            let c117: T = self.obs[3usize][1usize];
+            let c118: T = reference.track[3usize][0usize];
+            let c134: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.0406938431542533);
-            let c117: T = c99 - c116;
-            let c118: T = c1
+            let c135: T = c117 - c134;
+            let c136: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.04377401419856881);
-            let c119: T = c117 - c118;
-            let c120: T = c2
+            let c137: T = c135 - c136;
+            let c138: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.0465336487616969);
-            let c121: T = c119 - c120;
-            let c122: T = c3
+            let c139: T = c137 - c138;
+            let c140: T = c3
                 * <T as ::mpc_runtime::Scalar>::constant(0.04893153333333333);
-            let c123: T = c121 - c122;
-            let c124: T = c115 - c100;
-            let c126: T = c124
+            let c141: T = c139 - c140;
+            let c142: T = c116 - c118;
+            let c144: T = c142
                 * <T as ::mpc_runtime::Scalar>::constant(0.7992734168125487);
-            let c127: T = c88 + c126;
-            let c130: T = <T as ::mpc_runtime::Scalar>::constant(0.5879790922517267)
-                * c124;
-            let c131: T = c92 + c130;
-            let c134: T = <T as ::mpc_runtime::Scalar>::constant(0.3620677473510833)
-                * c124;
-            let c135: T = c96 + c134;
-            let c138: T = <T as ::mpc_runtime::Scalar>::constant(0.12324583333333332)
-                * c124;
-            let c139: T = c9 + c138;
-            let c142: T = self.obs[4usize][0usize];
-            let c143: T = self.obs[4usize][1usize];
-            let c144: T = reference.track[4usize][0usize];
-            let c154: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.009944543463562775);
-            let c155: T = c142 - c154;
-            let c156: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.007992734168125487);
-            let c157: T = c155 - c156;
-            let c158: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.005879790922517268);
-            let c159: T = c157 - c158;
-            let c160: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.004853135806844166);
-            let c161: T = c159 - c160;
-            let c162: T = c0
+            let c145: T = c106 + c144;
+            let c148: T = <T as ::mpc_runtime::Scalar>::constant(0.5879790922517267)
+                * c142;
+            let c149: T = c110 + c148;
+            let c152: T = <T as ::mpc_runtime::Scalar>::constant(0.3620677473510833)
+                * c142;
+            let c153: T = c114 + c152;
+            let c156: T = <T as ::mpc_runtime::Scalar>::constant(0.12324583333333332)
+                * c142;
+            let c157: T = c31 + c156;
+            let c160: T = self.obs[4usize][0usize];
+            let c161: T = self.obs[4usize][1usize];
+            let c162: T = reference.track[4usize][0usize];
+            let c180: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.03733587262211058);
-            let c163: T = c143 - c162;
-            let c164: T = c1
+            let c181: T = c161 - c180;
+            let c182: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.0406938431542533);
-            let c165: T = c163 - c164;
-            let c166: T = c2
+            let c183: T = c181 - c182;
+            let c184: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.04377401419856881);
-            let c167: T = c165 - c166;
-            let c168: T = c3
+            let c185: T = c183 - c184;
+            let c186: T = c3
                 * <T as ::mpc_runtime::Scalar>::constant(0.09546518209503023);
-            let c169: T = c167 - c168;
-            let c170: T = c161 - c144;
-            let c172: T = c170
+            let c187: T = c185 - c186;
+            let c188: T = c160 - c162;
+            let c190: T = c188
                 * <T as ::mpc_runtime::Scalar>::constant(0.9944543463562775);
-            let c173: T = c127 + c172;
-            let c176: T = <T as ::mpc_runtime::Scalar>::constant(0.7992734168125487)
-                * c170;
-            let c177: T = c131 + c176;
-            let c180: T = <T as ::mpc_runtime::Scalar>::constant(0.5879790922517267)
-                * c170;
-            let c181: T = c135 + c180;
-            let c185: T = c170
+            let c191: T = c145 + c190;
+            let c194: T = <T as ::mpc_runtime::Scalar>::constant(0.7992734168125487)
+                * c188;
+            let c195: T = c149 + c194;
+            let c198: T = <T as ::mpc_runtime::Scalar>::constant(0.5879790922517267)
+                * c188;
+            let c199: T = c153 + c198;
+            let c203: T = c188
                 * <T as ::mpc_runtime::Scalar>::constant(0.4853135806844166);
-            let c186: T = c139 + c185;
-            let c195: T = self.obs[5usize][0usize];
-            let c196: T = self.obs[5usize][1usize];
-            let c197: T = reference.track[5usize][0usize];
-            let c213: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.011722420017449211);
-            let c214: T = c195 - c213;
-            let c215: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.009944543463562775);
-            let c216: T = c214 - c215;
-            let c217: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.007992734168125487);
-            let c218: T = c216 - c217;
-            let c219: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.010732926729361434);
-            let c220: T = c218 - c219;
-            let c221: T = c0
+            let c204: T = c157 + c203;
+            let c213: T = self.obs[5usize][0usize];
+            let c214: T = self.obs[5usize][1usize];
+            let c215: T = reference.track[5usize][0usize];
+            let c239: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.03374388475625028);
-            let c222: T = c196 - c221;
-            let c223: T = c1
+            let c240: T = c214 - c239;
+            let c241: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.03733587262211058);
-            let c224: T = c222 - c223;
-            let c225: T = c2
+            let c242: T = c240 - c241;
+            let c243: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.0406938431542533);
-            let c226: T = c224 - c225;
-            let c227: T = c3
+            let c244: T = c242 - c243;
+            let c245: T = c3
                 * <T as ::mpc_runtime::Scalar>::constant(0.13923919629359904);
-            let c228: T = c226 - c227;
-            let c229: T = c220 - c197;
-            let c231: T = c229
+            let c246: T = c244 - c245;
+            let c247: T = c213 - c215;
+            let c249: T = c247
                 * <T as ::mpc_runtime::Scalar>::constant(1.172242001744921);
-            let c232: T = c173 + c231;
-            let c235: T = <T as ::mpc_runtime::Scalar>::constant(0.9944543463562775)
-                * c229;
-            let c236: T = c177 + c235;
-            let c239: T = <T as ::mpc_runtime::Scalar>::constant(0.7992734168125487)
-                * c229;
-            let c240: T = c181 + c239;
-            let c244: T = c229
+            let c250: T = c191 + c249;
+            let c253: T = <T as ::mpc_runtime::Scalar>::constant(0.9944543463562775)
+                * c247;
+            let c254: T = c195 + c253;
+            let c257: T = <T as ::mpc_runtime::Scalar>::constant(0.7992734168125487)
+                * c247;
+            let c258: T = c199 + c257;
+            let c262: T = c247
                 * <T as ::mpc_runtime::Scalar>::constant(1.0732926729361434);
-            let c245: T = c186 + c244;
-            let c254: T = self.obs[6usize][0usize];
-            let c255: T = self.obs[6usize][1usize];
-            let c256: T = reference.track[6usize][0usize];
-            let c272: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.013315770462246475);
-            let c273: T = c254 - c272;
-            let c274: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.011722420017449211);
-            let c275: T = c273 - c274;
-            let c276: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.009944543463562775);
-            let c277: T = c275 - c276;
-            let c278: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.01872566089748692);
-            let c279: T = c277 - c278;
-            let c280: T = c0
+            let c263: T = c204 + c262;
+            let c272: T = self.obs[6usize][0usize];
+            let c273: T = self.obs[6usize][1usize];
+            let c274: T = reference.track[6usize][0usize];
+            let c298: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.029962237067660862);
-            let c281: T = c255 - c280;
-            let c282: T = c1
+            let c299: T = c273 - c298;
+            let c300: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.03374388475625028);
-            let c283: T = c281 - c282;
-            let c284: T = c2
+            let c301: T = c299 - c300;
+            let c302: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.03733587262211058);
-            let c285: T = c283 - c284;
-            let c286: T = c3
+            let c303: T = c301 - c302;
+            let c304: T = c3
                 * <T as ::mpc_runtime::Scalar>::constant(0.17993303944785233);
-            let c287: T = c285 - c286;
-            let c288: T = c279 - c256;
-            let c290: T = c288
+            let c305: T = c303 - c304;
+            let c306: T = c272 - c274;
+            let c308: T = c306
                 * <T as ::mpc_runtime::Scalar>::constant(1.3315770462246475);
-            let c291: T = c232 + c290;
-            let c294: T = <T as ::mpc_runtime::Scalar>::constant(1.172242001744921)
-                * c288;
-            let c295: T = c236 + c294;
-            let c298: T = <T as ::mpc_runtime::Scalar>::constant(0.9944543463562775)
-                * c288;
-            let c299: T = c240 + c298;
-            let c303: T = c288
+            let c309: T = c250 + c308;
+            let c312: T = <T as ::mpc_runtime::Scalar>::constant(1.172242001744921)
+                * c306;
+            let c313: T = c254 + c312;
+            let c316: T = <T as ::mpc_runtime::Scalar>::constant(0.9944543463562775)
+                * c306;
+            let c317: T = c258 + c316;
+            let c321: T = c306
                 * <T as ::mpc_runtime::Scalar>::constant(1.872566089748692);
-            let c304: T = c245 + c303;
-            let c313: T = self.obs[7usize][0usize];
-            let c314: T = self.obs[7usize][1usize];
-            let c315: T = reference.track[7usize][0usize];
-            let c331: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.01471622413498016);
-            let c332: T = c313 - c331;
-            let c333: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.013315770462246475);
-            let c334: T = c332 - c333;
-            let c335: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.011722420017449211);
-            let c336: T = c334 - c335;
-            let c337: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.028670204361049695);
-            let c338: T = c336 - c337;
-            let c339: T = c0
+            let c322: T = c263 + c321;
+            let c331: T = self.obs[7usize][0usize];
+            let c332: T = self.obs[7usize][1usize];
+            let c333: T = reference.track[7usize][0usize];
+            let c357: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.026035405406239772);
-            let c340: T = c314 - c339;
-            let c341: T = c1
+            let c358: T = c332 - c357;
+            let c359: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.029962237067660862);
-            let c342: T = c340 - c341;
-            let c343: T = c2
+            let c360: T = c358 - c359;
+            let c361: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.03374388475625028);
-            let c344: T = c342 - c343;
-            let c345: T = c3
+            let c362: T = c360 - c361;
+            let c363: T = c3
                 * <T as ::mpc_runtime::Scalar>::constant(0.2172689120699629);
-            let c346: T = c344 - c345;
-            let c347: T = c338 - c315;
-            let c349: T = c347
+            let c364: T = c362 - c363;
+            let c365: T = c331 - c333;
+            let c367: T = c365
                 * <T as ::mpc_runtime::Scalar>::constant(1.471622413498016);
-            let c350: T = c291 + c349;
-            let c353: T = <T as ::mpc_runtime::Scalar>::constant(1.3315770462246475)
-                * c347;
-            let c354: T = c295 + c353;
-            let c357: T = <T as ::mpc_runtime::Scalar>::constant(1.172242001744921)
-                * c347;
-            let c358: T = c299 + c357;
-            let c362: T = c347
+            let c368: T = c309 + c367;
+            let c371: T = <T as ::mpc_runtime::Scalar>::constant(1.3315770462246475)
+                * c365;
+            let c372: T = c313 + c371;
+            let c375: T = <T as ::mpc_runtime::Scalar>::constant(1.172242001744921)
+                * c365;
+            let c376: T = c317 + c375;
+            let c380: T = c365
                 * <T as ::mpc_runtime::Scalar>::constant(2.8670204361049696);
-            let c363: T = c304 + c362;
-            let c372: T = self.obs[8usize][0usize];
-            let c373: T = self.obs[8usize][1usize];
-            let c374: T = reference.track[8usize][0usize];
-            let c390: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.015917627910181);
-            let c391: T = c372 - c390;
-            let c392: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.01471622413498016);
-            let c393: T = c391 - c392;
-            let c394: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.013315770462246475);
-            let c395: T = c393 - c394;
-            let c396: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.04039262437849891);
-            let c397: T = c395 - c396;
-            let c398: T = c0
+            let c381: T = c322 + c380;
+            let c390: T = self.obs[8usize][0usize];
+            let c391: T = self.obs[8usize][1usize];
+            let c392: T = reference.track[8usize][0usize];
+            let c416: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.022007543703629086);
-            let c399: T = c373 - c398;
-            let c400: T = c1
+            let c417: T = c391 - c416;
+            let c418: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.026035405406239772);
-            let c401: T = c399 - c400;
-            let c402: T = c2
+            let c419: T = c417 - c418;
+            let c420: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.029962237067660862);
-            let c403: T = c401 - c402;
-            let c404: T = c3
+            let c421: T = c419 - c420;
+            let c422: T = c3
                 * <T as ::mpc_runtime::Scalar>::constant(0.2510127968262132);
-            let c405: T = c403 - c404;
-            let c406: T = c397 - c374;
-            let c408: T = c406 * <T as ::mpc_runtime::Scalar>::constant(1.5917627910181);
-            let c409: T = c350 + c408;
-            let c412: T = <T as ::mpc_runtime::Scalar>::constant(1.471622413498016)
-                * c406;
-            let c413: T = c354 + c412;
-            let c416: T = <T as ::mpc_runtime::Scalar>::constant(1.3315770462246475)
-                * c406;
-            let c417: T = c358 + c416;
-            let c421: T = c406
+            let c423: T = c421 - c422;
+            let c424: T = c390 - c392;
+            let c426: T = c424 * <T as ::mpc_runtime::Scalar>::constant(1.5917627910181);
+            let c427: T = c368 + c426;
+            let c430: T = <T as ::mpc_runtime::Scalar>::constant(1.471622413498016)
+                * c424;
+            let c431: T = c372 + c430;
+            let c434: T = <T as ::mpc_runtime::Scalar>::constant(1.3315770462246475)
+                * c424;
+            let c435: T = c376 + c434;
+            let c439: T = c424
                 * <T as ::mpc_runtime::Scalar>::constant(4.0392624378498905);
-            let c422: T = c363 + c421;
-            let c431: T = self.obs[9usize][0usize];
-            let c432: T = self.obs[9usize][1usize];
-            let c433: T = reference.track[9usize][0usize];
-            let c449: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.01691601951584071);
-            let c450: T = c431 - c449;
-            let c451: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.015917627910181);
-            let c452: T = c450 - c451;
-            let c453: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.01471622413498016);
-            let c454: T = c452 - c453;
-            let c455: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.053708394840745376);
-            let c456: T = c454 - c455;
-            let c457: T = c0
+            let c440: T = c381 + c439;
+            let c449: T = self.obs[9usize][0usize];
+            let c450: T = self.obs[9usize][1usize];
+            let c451: T = reference.track[9usize][0usize];
+            let c475: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.01792206413174054);
-            let c458: T = c432 - c457;
-            let c459: T = c1
+            let c476: T = c450 - c475;
+            let c477: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.022007543703629086);
-            let c460: T = c458 - c459;
-            let c461: T = c2
+            let c478: T = c476 - c477;
+            let c479: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.026035405406239772);
-            let c462: T = c460 - c461;
-            let c463: T = c3
+            let c480: T = c478 - c479;
+            let c481: T = c3
                 * <T as ::mpc_runtime::Scalar>::constant(0.28097503389387407);
-            let c464: T = c462 - c463;
-            let c465: T = c456 - c433;
-            let c467: T = c465
+            let c482: T = c480 - c481;
+            let c483: T = c449 - c451;
+            let c485: T = c483
                 * <T as ::mpc_runtime::Scalar>::constant(1.6916019515840712);
-            let c468: T = c409 + c467;
-            let c471: T = <T as ::mpc_runtime::Scalar>::constant(1.5917627910181) * c465;
-            let c472: T = c413 + c471;
-            let c475: T = <T as ::mpc_runtime::Scalar>::constant(1.471622413498016)
-                * c465;
-            let c476: T = c417 + c475;
-            let c480: T = c465
+            let c486: T = c427 + c485;
+            let c489: T = <T as ::mpc_runtime::Scalar>::constant(1.5917627910181) * c483;
+            let c490: T = c431 + c489;
+            let c493: T = <T as ::mpc_runtime::Scalar>::constant(1.471622413498016)
+                * c483;
+            let c494: T = c435 + c493;
+            let c498: T = c483
                 * <T as ::mpc_runtime::Scalar>::constant(5.370839484074538);
-            let c481: T = c422 + c480;
-            let c490: T = self.obs[10usize][0usize];
-            let c491: T = self.obs[10usize][1usize];
-            let c492: T = reference.track[10usize][0usize];
-            let c508: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.017709580437428603);
-            let c509: T = c490 - c508;
-            let c510: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.01691601951584071);
-            let c511: T = c509 - c510;
-            let c512: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.015917627910181);
-            let c513: T = c511 - c512;
-            let c514: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.06842461897572555);
-            let c515: T = c513 - c514;
-            let c516: T = c0
+            let c499: T = c440 + c498;
+            let c508: T = self.obs[10usize][0usize];
+            let c509: T = self.obs[10usize][1usize];
+            let c510: T = reference.track[10usize][0usize];
+            let c534: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.013821240988583519);
-            let c517: T = c491 - c516;
-            let c518: T = c1
+            let c535: T = c509 - c534;
+            let c536: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.01792206413174054);
-            let c519: T = c517 - c518;
-            let c520: T = c2
+            let c537: T = c535 - c536;
+            let c538: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.022007543703629086);
-            let c521: T = c519 - c520;
-            let c522: T = c3
+            let c539: T = c537 - c538;
+            let c540: T = c3
                 * <T as ::mpc_runtime::Scalar>::constant(0.30701043930011385);
-            let c523: T = c521 - c522;
-            let c524: T = c515 - c492;
-            let c526: T = c524
+            let c541: T = c539 - c540;
+            let c542: T = c508 - c510;
+            let c544: T = c542
                 * <T as ::mpc_runtime::Scalar>::constant(1.7709580437428603);
-            let c527: T = c468 + c526;
-            let c530: T = <T as ::mpc_runtime::Scalar>::constant(1.6916019515840712)
-                * c524;
-            let c531: T = c472 + c530;
-            let c534: T = <T as ::mpc_runtime::Scalar>::constant(1.5917627910181) * c524;
-            let c535: T = c476 + c534;
-            let c539: T = c524
+            let c545: T = c486 + c544;
+            let c548: T = <T as ::mpc_runtime::Scalar>::constant(1.6916019515840712)
+                * c542;
+            let c549: T = c490 + c548;
+            let c552: T = <T as ::mpc_runtime::Scalar>::constant(1.5917627910181) * c542;
+            let c553: T = c494 + c552;
+            let c557: T = c542
                 * <T as ::mpc_runtime::Scalar>::constant(6.842461897572555);
-            let c540: T = c481 + c539;
-            let c549: T = self.obs[11usize][0usize];
-            let c550: T = self.obs[11usize][1usize];
-            let c551: T = reference.track[11usize][0usize];
-            let c567: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.018298569671609727);
-            let c568: T = c549 - c567;
-            let c569: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.017709580437428603);
-            let c570: T = c568 - c569;
-            let c571: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.01691601951584071);
-            let c572: T = c570 - c571;
-            let c573: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.08434224688590655);
-            let c574: T = c572 - c573;
-            let c575: T = c0
+            let c558: T = c499 + c557;
+            let c567: T = self.obs[11usize][0usize];
+            let c568: T = self.obs[11usize][1usize];
+            let c569: T = reference.track[11usize][0usize];
+            let c593: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.0097458412607637);
-            let c576: T = c550 - c575;
-            let c577: T = c1
+            let c594: T = c568 - c593;
+            let c595: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.013821240988583519);
-            let c578: T = c576 - c577;
-            let c579: T = c2
+            let c596: T = c594 - c595;
+            let c597: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.01792206413174054);
-            let c580: T = c578 - c579;
-            let c581: T = c3
+            let c598: T = c596 - c597;
+            let c599: T = c3
                 * <T as ::mpc_runtime::Scalar>::constant(0.3290179830037429);
-            let c582: T = c580 - c581;
-            let c583: T = c574 - c551;
-            let c585: T = c583
+            let c600: T = c598 - c599;
+            let c601: T = c567 - c569;
+            let c603: T = c601
                 * <T as ::mpc_runtime::Scalar>::constant(1.8298569671609726);
-            let c586: T = c527 + c585;
-            let c589: T = <T as ::mpc_runtime::Scalar>::constant(1.7709580437428603)
-                * c583;
-            let c590: T = c531 + c589;
-            let c593: T = <T as ::mpc_runtime::Scalar>::constant(1.6916019515840712)
-                * c583;
-            let c594: T = c535 + c593;
-            let c598: T = c583
+            let c604: T = c545 + c603;
+            let c607: T = <T as ::mpc_runtime::Scalar>::constant(1.7709580437428603)
+                * c601;
+            let c608: T = c549 + c607;
+            let c611: T = <T as ::mpc_runtime::Scalar>::constant(1.6916019515840712)
+                * c601;
+            let c612: T = c553 + c611;
+            let c616: T = c601
                 * <T as ::mpc_runtime::Scalar>::constant(8.434224688590655);
-            let c599: T = c540 + c598;
-            let c608: T = self.obs[12usize][0usize];
-            let c609: T = self.obs[12usize][1usize];
-            let c610: T = reference.track[12usize][0usize];
-            let c626: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.01868523972940274);
-            let c627: T = c608 - c626;
-            let c628: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.018298569671609727);
-            let c629: T = c627 - c628;
-            let c630: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.017709580437428603);
-            let c631: T = c629 - c630;
-            let c632: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.10125826640174726);
-            let c633: T = c631 - c632;
-            let c634: T = c0
+            let c617: T = c558 + c616;
+            let c626: T = self.obs[12usize][0usize];
+            let c627: T = self.obs[12usize][1usize];
+            let c628: T = reference.track[12usize][0usize];
+            let c652: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.005734784435090292);
-            let c635: T = c609 - c634;
-            let c636: T = c1
+            let c653: T = c627 - c652;
+            let c654: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.0097458412607637);
-            let c637: T = c635 - c636;
-            let c638: T = c2
+            let c655: T = c653 - c654;
+            let c656: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.013821240988583519);
-            let c639: T = c637 - c638;
-            let c640: T = c3
+            let c657: T = c655 - c656;
+            let c658: T = c3
                 * <T as ::mpc_runtime::Scalar>::constant(0.34694004713548343);
-            let c641: T = c639 - c640;
-            let c642: T = c633 - c610;
-            let c644: T = c642
+            let c659: T = c657 - c658;
+            let c660: T = c626 - c628;
+            let c662: T = c660
                 * <T as ::mpc_runtime::Scalar>::constant(1.8685239729402738);
-            let c645: T = c586 + c644;
-            let c648: T = <T as ::mpc_runtime::Scalar>::constant(1.8298569671609726)
-                * c642;
-            let c649: T = c590 + c648;
-            let c652: T = <T as ::mpc_runtime::Scalar>::constant(1.7709580437428603)
-                * c642;
-            let c653: T = c594 + c652;
-            let c657: T = c642
+            let c663: T = c604 + c662;
+            let c666: T = <T as ::mpc_runtime::Scalar>::constant(1.8298569671609726)
+                * c660;
+            let c667: T = c608 + c666;
+            let c670: T = <T as ::mpc_runtime::Scalar>::constant(1.7709580437428603)
+                * c660;
+            let c671: T = c612 + c670;
+            let c675: T = c660
                 * <T as ::mpc_runtime::Scalar>::constant(10.125826640174726);
-            let c658: T = c599 + c657;
-            let c667: T = self.obs[13usize][0usize];
-            let c668: T = self.obs[13usize][1usize];
-            let c669: T = reference.track[13usize][0usize];
-            let c685: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.018873736407488507);
-            let c686: T = c667 - c685;
-            let c687: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.01868523972940274);
-            let c688: T = c686 - c687;
-            let c689: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.018298569671609727);
-            let c690: T = c688 - c689;
-            let c691: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.11896784683917587);
-            let c692: T = c690 - c691;
-            let c693: T = c0
+            let c676: T = c617 + c675;
+            let c685: T = self.obs[13usize][0usize];
+            let c686: T = self.obs[13usize][1usize];
+            let c687: T = reference.track[13usize][0usize];
+            let c711: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(0.0018248337443842436);
-            let c694: T = c668 - c693;
-            let c695: T = c1
+            let c712: T = c686 - c711;
+            let c713: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.005734784435090292);
-            let c696: T = c694 - c695;
-            let c697: T = c2
+            let c714: T = c712 - c713;
+            let c715: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.0097458412607637);
-            let c698: T = c696 - c697;
-            let c699: T = c3
+            let c716: T = c714 - c715;
+            let c717: T = c3
                 * <T as ::mpc_runtime::Scalar>::constant(0.36076128812406694);
-            let c700: T = c698 - c699;
-            let c701: T = c692 - c669;
-            let c703: T = c701
+            let c718: T = c716 - c717;
+            let c719: T = c685 - c687;
+            let c721: T = c719
                 * <T as ::mpc_runtime::Scalar>::constant(1.8873736407488506);
-            let c704: T = c645 + c703;
-            let c707: T = <T as ::mpc_runtime::Scalar>::constant(1.8685239729402738)
-                * c701;
-            let c708: T = c649 + c707;
-            let c711: T = <T as ::mpc_runtime::Scalar>::constant(1.8298569671609726)
-                * c701;
-            let c712: T = c653 + c711;
-            let c716: T = c701
+            let c722: T = c663 + c721;
+            let c725: T = <T as ::mpc_runtime::Scalar>::constant(1.8685239729402738)
+                * c719;
+            let c726: T = c667 + c725;
+            let c729: T = <T as ::mpc_runtime::Scalar>::constant(1.8298569671609726)
+                * c719;
+            let c730: T = c671 + c729;
+            let c734: T = c719
                 * <T as ::mpc_runtime::Scalar>::constant(11.896784683917588);
-            let c717: T = c658 + c716;
-            let c726: T = self.obs[14usize][0usize];
-            let c727: T = self.obs[14usize][1usize];
-            let c728: T = reference.track[14usize][0usize];
-            let c744: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.018869983945813452);
-            let c745: T = c726 - c744;
-            let c746: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.018873736407488507);
-            let c747: T = c745 - c746;
-            let c748: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.01868523972940274);
-            let c749: T = c747 - c748;
-            let c750: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.13726641651078558);
-            let c751: T = c749 - c750;
-            let c752: T = c0
+            let c735: T = c676 + c734;
+            let c744: T = self.obs[14usize][0usize];
+            let c745: T = self.obs[14usize][1usize];
+            let c746: T = reference.track[14usize][0usize];
+            let c770: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(-0.0019496793609797994);
-            let c753: T = c727 - c752;
-            let c754: T = c1
+            let c771: T = c745 - c770;
+            let c772: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(0.0018248337443842436);
-            let c755: T = c753 - c754;
-            let c756: T = c2
+            let c773: T = c771 - c772;
+            let c774: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.005734784435090292);
-            let c757: T = c755 - c756;
-            let c758: T = c3
+            let c775: T = c773 - c774;
+            let c776: T = c3
                 * <T as ::mpc_runtime::Scalar>::constant(0.3705071293848306);
-            let c759: T = c757 - c758;
-            let c760: T = c751 - c728;
-            let c762: T = c760
+            let c777: T = c775 - c776;
+            let c778: T = c744 - c746;
+            let c780: T = c778
                 * <T as ::mpc_runtime::Scalar>::constant(1.886998394581345);
-            let c763: T = c704 + c762;
-            let c766: T = <T as ::mpc_runtime::Scalar>::constant(1.8873736407488506)
-                * c760;
-            let c767: T = c708 + c766;
-            let c770: T = <T as ::mpc_runtime::Scalar>::constant(1.8685239729402738)
-                * c760;
-            let c771: T = c712 + c770;
-            let c775: T = c760
+            let c781: T = c722 + c780;
+            let c784: T = <T as ::mpc_runtime::Scalar>::constant(1.8873736407488506)
+                * c778;
+            let c785: T = c726 + c784;
+            let c788: T = <T as ::mpc_runtime::Scalar>::constant(1.8685239729402738)
+                * c778;
+            let c789: T = c730 + c788;
+            let c793: T = c778
                 * <T as ::mpc_runtime::Scalar>::constant(13.726641651078559);
-            let c776: T = c717 + c775;
-            let c785: T = self.obs[15usize][0usize];
-            let c786: T = self.obs[15usize][1usize];
-            let c787: T = reference.track[15usize][0usize];
-            let c803: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.018681557269316824);
-            let c804: T = c785 - c803;
-            let c805: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.018869983945813452);
-            let c806: T = c804 - c805;
-            let c807: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.018873736407488507);
-            let c808: T = c806 - c807;
-            let c809: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.1559516562401883);
-            let c810: T = c808 - c809;
-            let c811: T = c0
+            let c794: T = c735 + c793;
+            let c803: T = self.obs[15usize][0usize];
+            let c804: T = self.obs[15usize][1usize];
+            let c805: T = reference.track[15usize][0usize];
+            let c829: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(-0.005557096119939996);
-            let c812: T = c786 - c811;
-            let c813: T = c1
+            let c830: T = c804 - c829;
+            let c831: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(-0.0019496793609797994);
-            let c814: T = c812 - c813;
-            let c815: T = c2
+            let c832: T = c830 - c831;
+            let c833: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(0.0018248337443842436);
-            let c816: T = c814 - c815;
-            let c817: T = c3
+            let c834: T = c832 - c833;
+            let c835: T = c3
                 * <T as ::mpc_runtime::Scalar>::constant(0.3762419138199209);
-            let c818: T = c816 - c817;
-            let c819: T = c810 - c787;
-            let c821: T = c819
+            let c836: T = c834 - c835;
+            let c837: T = c803 - c805;
+            let c839: T = c837
                 * <T as ::mpc_runtime::Scalar>::constant(1.8681557269316824);
-            let c822: T = c763 + c821;
-            let c825: T = <T as ::mpc_runtime::Scalar>::constant(1.886998394581345)
-                * c819;
-            let c826: T = c767 + c825;
-            let c829: T = <T as ::mpc_runtime::Scalar>::constant(1.8873736407488506)
-                * c819;
-            let c830: T = c771 + c829;
-            let c834: T = c819
+            let c840: T = c781 + c839;
+            let c843: T = <T as ::mpc_runtime::Scalar>::constant(1.886998394581345)
+                * c837;
+            let c844: T = c785 + c843;
+            let c847: T = <T as ::mpc_runtime::Scalar>::constant(1.8873736407488506)
+                * c837;
+            let c848: T = c789 + c847;
+            let c852: T = c837
                 * <T as ::mpc_runtime::Scalar>::constant(15.595165624018831);
-            let c835: T = c776 + c834;
-            let c844: T = self.obs[16usize][0usize];
-            let c845: T = self.obs[16usize][1usize];
-            let c846: T = reference.track[16usize][0usize];
-            let c862: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.018317543071542586);
-            let c863: T = c844 - c862;
-            let c864: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.018681557269316824);
-            let c865: T = c863 - c864;
-            let c866: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.018869983945813452);
-            let c867: T = c865 - c866;
-            let c868: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.17482539264767682);
-            let c869: T = c867 - c868;
-            let c870: T = c0
+            let c853: T = c794 + c852;
+            let c862: T = self.obs[16usize][0usize];
+            let c863: T = self.obs[16usize][1usize];
+            let c864: T = reference.track[16usize][0usize];
+            let c888: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(-0.008968635743996482);
-            let c871: T = c845 - c870;
-            let c872: T = c1
+            let c889: T = c863 - c888;
+            let c890: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(-0.005557096119939996);
-            let c873: T = c871 - c872;
-            let c874: T = c2
+            let c891: T = c889 - c890;
+            let c892: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(-0.0019496793609797994);
-            let c875: T = c873 - c874;
-            let c876: T = c3
+            let c893: T = c891 - c892;
+            let c894: T = c3
                 * <T as ::mpc_runtime::Scalar>::constant(0.37806674756430514);
-            let c877: T = c875 - c876;
-            let c878: T = c869 - c846;
-            let c880: T = c878
+            let c895: T = c893 - c894;
+            let c896: T = c862 - c864;
+            let c898: T = c896
                 * <T as ::mpc_runtime::Scalar>::constant(1.8317543071542586);
-            let c881: T = c822 + c880;
-            let c884: T = <T as ::mpc_runtime::Scalar>::constant(1.8681557269316824)
-                * c878;
-            let c885: T = c826 + c884;
-            let c888: T = <T as ::mpc_runtime::Scalar>::constant(1.886998394581345)
-                * c878;
-            let c889: T = c830 + c888;
-            let c893: T = c878
+            let c899: T = c840 + c898;
+            let c902: T = <T as ::mpc_runtime::Scalar>::constant(1.8681557269316824)
+                * c896;
+            let c903: T = c844 + c902;
+            let c906: T = <T as ::mpc_runtime::Scalar>::constant(1.886998394581345)
+                * c896;
+            let c907: T = c848 + c906;
+            let c911: T = c896
                 * <T as ::mpc_runtime::Scalar>::constant(17.48253926476768);
-            let c894: T = c835 + c893;
-            let c903: T = self.obs[17usize][0usize];
-            let c904: T = self.obs[17usize][1usize];
-            let c905: T = reference.track[17usize][0usize];
-            let c921: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.01778839153826184);
-            let c922: T = c903 - c921;
-            let c923: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.018317543071542586);
-            let c924: T = c922 - c923;
-            let c925: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.018681557269316824);
-            let c926: T = c924 - c925;
-            let c927: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.19369537659349026);
-            let c928: T = c926 - c927;
-            let c929: T = c0
+            let c912: T = c853 + c911;
+            let c921: T = self.obs[17usize][0usize];
+            let c922: T = self.obs[17usize][1usize];
+            let c923: T = reference.track[17usize][0usize];
+            let c947: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(-0.012158564463021514);
-            let c930: T = c904 - c929;
-            let c931: T = c1
+            let c948: T = c922 - c947;
+            let c949: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(-0.008968635743996482);
-            let c932: T = c930 - c931;
-            let c933: T = c2
+            let c950: T = c948 - c949;
+            let c951: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(-0.005557096119939996);
-            let c934: T = c932 - c933;
-            let c935: T = c3
+            let c952: T = c950 - c951;
+            let c953: T = c3
                 * <T as ::mpc_runtime::Scalar>::constant(0.37611706820332536);
-            let c936: T = c934 - c935;
-            let c937: T = c928 - c905;
-            let c939: T = c937
+            let c954: T = c952 - c953;
+            let c955: T = c921 - c923;
+            let c957: T = c955
                 * <T as ::mpc_runtime::Scalar>::constant(1.7788391538261838);
-            let c940: T = c881 + c939;
-            let c943: T = <T as ::mpc_runtime::Scalar>::constant(1.8317543071542586)
-                * c937;
-            let c944: T = c885 + c943;
-            let c947: T = <T as ::mpc_runtime::Scalar>::constant(1.8681557269316824)
-                * c937;
-            let c948: T = c889 + c947;
-            let c952: T = c937
+            let c958: T = c899 + c957;
+            let c961: T = <T as ::mpc_runtime::Scalar>::constant(1.8317543071542586)
+                * c955;
+            let c962: T = c903 + c961;
+            let c965: T = <T as ::mpc_runtime::Scalar>::constant(1.8681557269316824)
+                * c955;
+            let c966: T = c907 + c965;
+            let c970: T = c955
                 * <T as ::mpc_runtime::Scalar>::constant(19.369537659349024);
-            let c953: T = c894 + c952;
-            let c962: T = self.obs[18usize][0usize];
-            let c963: T = self.obs[18usize][1usize];
-            let c964: T = reference.track[18usize][0usize];
-            let c980: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.01710576053040231);
-            let c981: T = c962 - c980;
-            let c982: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.01778839153826184);
-            let c983: T = c981 - c982;
-            let c984: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.018317543071542586);
-            let c985: T = c983 - c984;
-            let c986: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.21237693386280707);
-            let c987: T = c985 - c986;
-            let c988: T = c0
+            let c971: T = c912 + c970;
+            let c980: T = self.obs[18usize][0usize];
+            let c981: T = self.obs[18usize][1usize];
+            let c982: T = reference.track[18usize][0usize];
+            let c1006: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(-0.015104328098803348);
-            let c989: T = c963 - c988;
-            let c990: T = c1
+            let c1007: T = c981 - c1006;
+            let c1008: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(-0.012158564463021514);
-            let c991: T = c989 - c990;
-            let c992: T = c2
+            let c1009: T = c1007 - c1008;
+            let c1010: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(-0.008968635743996482);
-            let c993: T = c991 - c992;
-            let c994: T = c3
+            let c1011: T = c1009 - c1010;
+            let c1012: T = c3
                 * <T as ::mpc_runtime::Scalar>::constant(0.37055997208338537);
-            let c995: T = c993 - c994;
-            let c996: T = c987 - c964;
-            let c998: T = c996
+            let c1013: T = c1011 - c1012;
+            let c1014: T = c980 - c982;
+            let c1016: T = c1014
                 * <T as ::mpc_runtime::Scalar>::constant(1.710576053040231);
-            let c999: T = c940 + c998;
-            let c1002: T = <T as ::mpc_runtime::Scalar>::constant(1.7788391538261838)
-                * c996;
-            let c1003: T = c944 + c1002;
-            let c1006: T = <T as ::mpc_runtime::Scalar>::constant(1.8317543071542586)
-                * c996;
-            let c1007: T = c948 + c1006;
-            let c1011: T = c996
+            let c1017: T = c958 + c1016;
+            let c1020: T = <T as ::mpc_runtime::Scalar>::constant(1.7788391538261838)
+                * c1014;
+            let c1021: T = c962 + c1020;
+            let c1024: T = <T as ::mpc_runtime::Scalar>::constant(1.8317543071542586)
+                * c1014;
+            let c1025: T = c966 + c1024;
+            let c1029: T = c1014
                 * <T as ::mpc_runtime::Scalar>::constant(21.237693386280707);
-            let c1012: T = c953 + c1011;
-            let c1021: T = self.obs[19usize][0usize];
-            let c1022: T = self.obs[19usize][1usize];
-            let c1023: T = reference.track[19usize][0usize];
-            let c1039: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.01628235404810332);
-            let c1040: T = c1021 - c1039;
-            let c1041: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.01710576053040231);
-            let c1042: T = c1040 - c1041;
-            let c1043: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.01778839153826184);
-            let c1044: T = c1042 - c1043;
-            let c1045: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.23069447693434966);
-            let c1046: T = c1044 - c1045;
-            let c1047: T = c0
+            let c1030: T = c971 + c1029;
+            let c1039: T = self.obs[19usize][0usize];
+            let c1040: T = self.obs[19usize][1usize];
+            let c1041: T = reference.track[19usize][0usize];
+            let c1065: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(-0.0177866482979305);
-            let c1048: T = c1022 - c1047;
-            let c1049: T = c1
+            let c1066: T = c1040 - c1065;
+            let c1067: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(-0.015104328098803348);
-            let c1050: T = c1048 - c1049;
-            let c1051: T = c2
+            let c1068: T = c1066 - c1067;
+            let c1069: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(-0.012158564463021514);
-            let c1052: T = c1050 - c1051;
-            let c1053: T = c3
+            let c1070: T = c1068 - c1069;
+            let c1071: T = c3
                 * <T as ::mpc_runtime::Scalar>::constant(0.3615913363393889);
-            let c1054: T = c1052 - c1053;
-            let c1055: T = c1046 - c1023;
-            let c1057: T = c1055
+            let c1072: T = c1070 - c1071;
+            let c1073: T = c1039 - c1041;
+            let c1075: T = c1073
                 * <T as ::mpc_runtime::Scalar>::constant(1.6282354048103318);
-            let c1058: T = c999 + c1057;
-            let c1061: T = <T as ::mpc_runtime::Scalar>::constant(1.710576053040231)
-                * c1055;
-            let c1062: T = c1003 + c1061;
-            let c1065: T = <T as ::mpc_runtime::Scalar>::constant(1.7788391538261838)
-                * c1055;
-            let c1066: T = c1007 + c1065;
-            let c1070: T = c1055
+            let c1076: T = c1017 + c1075;
+            let c1079: T = <T as ::mpc_runtime::Scalar>::constant(1.710576053040231)
+                * c1073;
+            let c1080: T = c1021 + c1079;
+            let c1083: T = <T as ::mpc_runtime::Scalar>::constant(1.7788391538261838)
+                * c1073;
+            let c1084: T = c1025 + c1083;
+            let c1088: T = c1073
                 * <T as ::mpc_runtime::Scalar>::constant(23.069447693434967);
-            let c1071: T = c1012 + c1070;
-            let c1080: T = self.obs[20usize][0usize];
-            let c1081: T = self.obs[20usize][1usize];
-            let c1082: T = reference.track[20usize][0usize];
-            let c1098: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.015331756782293383);
-            let c1099: T = c1080 - c1098;
-            let c1100: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.01628235404810332);
-            let c1101: T = c1099 - c1100;
-            let c1102: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.01710576053040231);
-            let c1103: T = c1101 - c1102;
-            let c1104: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.24848286847261147);
-            let c1105: T = c1103 - c1104;
-            let c1106: T = c0
+            let c1089: T = c1030 + c1088;
+            let c1098: T = self.obs[20usize][0usize];
+            let c1099: T = self.obs[20usize][1usize];
+            let c1100: T = reference.track[20usize][0usize];
+            let c1124: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(-0.020189582906399925);
-            let c1107: T = c1081 - c1106;
-            let c1108: T = c1
+            let c1125: T = c1099 - c1124;
+            let c1126: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(-0.0177866482979305);
-            let c1109: T = c1107 - c1108;
-            let c1110: T = c2
+            let c1127: T = c1125 - c1126;
+            let c1128: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(-0.015104328098803348);
-            let c1111: T = c1109 - c1110;
-            let c1112: T = c3
+            let c1129: T = c1127 - c1128;
+            let c1130: T = c3
                 * <T as ::mpc_runtime::Scalar>::constant(0.3494327718763674);
-            let c1113: T = c1111 - c1112;
-            let c1114: T = c1105 - c1082;
-            let c1116: T = c1114
+            let c1131: T = c1129 - c1130;
+            let c1132: T = c1098 - c1100;
+            let c1134: T = c1132
                 * <T as ::mpc_runtime::Scalar>::constant(1.5331756782293382);
-            let c1117: T = c1058 + c1116;
-            let c1120: T = <T as ::mpc_runtime::Scalar>::constant(1.6282354048103318)
-                * c1114;
-            let c1121: T = c1062 + c1120;
-            let c1124: T = <T as ::mpc_runtime::Scalar>::constant(1.710576053040231)
-                * c1114;
-            let c1125: T = c1066 + c1124;
-            let c1129: T = c1114
+            let c1135: T = c1076 + c1134;
+            let c1138: T = <T as ::mpc_runtime::Scalar>::constant(1.6282354048103318)
+                * c1132;
+            let c1139: T = c1080 + c1138;
+            let c1142: T = <T as ::mpc_runtime::Scalar>::constant(1.710576053040231)
+                * c1132;
+            let c1143: T = c1084 + c1142;
+            let c1147: T = c1132
                 * <T as ::mpc_runtime::Scalar>::constant(24.848286847261146);
-            let c1130: T = c1071 + c1129;
-            let c1139: T = self.obs[21usize][0usize];
-            let c1140: T = self.obs[21usize][1usize];
-            let c1141: T = reference.track[21usize][0usize];
-            let c1157: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.01426826652767887);
-            let c1158: T = c1139 - c1157;
-            let c1159: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.015331756782293383);
-            let c1160: T = c1158 - c1159;
-            let c1161: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.01628235404810332);
-            let c1162: T = c1160 - c1161;
-            let c1163: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.26558862900301383);
-            let c1164: T = c1162 - c1163;
-            let c1165: T = c0
+            let c1148: T = c1089 + c1147;
+            let c1157: T = self.obs[21usize][0usize];
+            let c1158: T = self.obs[21usize][1usize];
+            let c1159: T = reference.track[21usize][0usize];
+            let c1183: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(-0.022300551300630765);
-            let c1166: T = c1140 - c1165;
-            let c1167: T = c1
+            let c1184: T = c1158 - c1183;
+            let c1185: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(-0.020189582906399925);
-            let c1168: T = c1166 - c1167;
-            let c1169: T = c2
+            let c1186: T = c1184 - c1185;
+            let c1187: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(-0.0177866482979305);
-            let c1170: T = c1168 - c1169;
-            let c1171: T = c3
+            let c1188: T = c1186 - c1187;
+            let c1189: T = c3
                 * <T as ::mpc_runtime::Scalar>::constant(0.33432844377756404);
-            let c1172: T = c1170 - c1171;
-            let c1173: T = c1164 - c1141;
-            let c1175: T = c1173
+            let c1190: T = c1188 - c1189;
+            let c1191: T = c1157 - c1159;
+            let c1193: T = c1191
                 * <T as ::mpc_runtime::Scalar>::constant(1.426826652767887);
-            let c1176: T = c1117 + c1175;
-            let c1179: T = <T as ::mpc_runtime::Scalar>::constant(1.5331756782293382)
-                * c1173;
-            let c1180: T = c1121 + c1179;
-            let c1183: T = <T as ::mpc_runtime::Scalar>::constant(1.6282354048103318)
-                * c1173;
-            let c1184: T = c1125 + c1183;
-            let c1188: T = c1173
+            let c1194: T = c1135 + c1193;
+            let c1197: T = <T as ::mpc_runtime::Scalar>::constant(1.5331756782293382)
+                * c1191;
+            let c1198: T = c1139 + c1197;
+            let c1201: T = <T as ::mpc_runtime::Scalar>::constant(1.6282354048103318)
+                * c1191;
+            let c1202: T = c1143 + c1201;
+            let c1206: T = c1191
                 * <T as ::mpc_runtime::Scalar>::constant(26.558862900301385);
-            let c1189: T = c1130 + c1188;
-            let c1198: T = self.obs[22usize][0usize];
-            let c1199: T = self.obs[22usize][1usize];
-            let c1200: T = reference.track[22usize][0usize];
-            let c1216: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.01310672618242331);
-            let c1217: T = c1198 - c1216;
-            let c1218: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.01426826652767887);
-            let c1219: T = c1217 - c1218;
-            let c1220: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.015331756782293383);
-            let c1221: T = c1219 - c1220;
-            let c1222: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.2818709830511172);
-            let c1223: T = c1221 - c1222;
-            let c1224: T = c0
+            let c1207: T = c1148 + c1206;
+            let c1216: T = self.obs[22usize][0usize];
+            let c1217: T = self.obs[22usize][1usize];
+            let c1218: T = reference.track[22usize][0usize];
+            let c1242: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(-0.0241103258008544);
-            let c1225: T = c1199 - c1224;
-            let c1226: T = c1
+            let c1243: T = c1217 - c1242;
+            let c1244: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(-0.022300551300630765);
-            let c1227: T = c1225 - c1226;
-            let c1228: T = c2
+            let c1245: T = c1243 - c1244;
+            let c1246: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(-0.020189582906399925);
-            let c1229: T = c1227 - c1228;
-            let c1230: T = c3
+            let c1247: T = c1245 - c1246;
+            let c1248: T = c3
                 * <T as ::mpc_runtime::Scalar>::constant(0.3165417954796335);
-            let c1231: T = c1229 - c1230;
-            let c1232: T = c1223 - c1200;
-            let c1234: T = c1232
+            let c1249: T = c1247 - c1248;
+            let c1250: T = c1216 - c1218;
+            let c1252: T = c1250
                 * <T as ::mpc_runtime::Scalar>::constant(1.310672618242331);
-            let c1235: T = c1176 + c1234;
-            let c1238: T = <T as ::mpc_runtime::Scalar>::constant(1.426826652767887)
-                * c1232;
-            let c1239: T = c1180 + c1238;
-            let c1242: T = <T as ::mpc_runtime::Scalar>::constant(1.5331756782293382)
-                * c1232;
-            let c1243: T = c1184 + c1242;
-            let c1247: T = c1232
+            let c1253: T = c1194 + c1252;
+            let c1256: T = <T as ::mpc_runtime::Scalar>::constant(1.426826652767887)
+                * c1250;
+            let c1257: T = c1198 + c1256;
+            let c1260: T = <T as ::mpc_runtime::Scalar>::constant(1.5331756782293382)
+                * c1250;
+            let c1261: T = c1202 + c1260;
+            let c1265: T = c1250
                 * <T as ::mpc_runtime::Scalar>::constant(28.187098305111718);
-            let c1248: T = c1189 + c1247;
-            let c1257: T = self.obs[23usize][0usize];
-            let c1258: T = self.obs[23usize][1usize];
-            let c1259: T = reference.track[23usize][0usize];
-            let c1275: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.011862356996196293);
-            let c1276: T = c1257 - c1275;
-            let c1277: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.01310672618242331);
-            let c1278: T = c1276 - c1277;
-            let c1279: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.01426826652767887);
-            let c1280: T = c1278 - c1279;
-            let c1281: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.29720273983341056);
-            let c1282: T = c1280 - c1281;
-            let c1283: T = c0
+            let c1266: T = c1207 + c1265;
+            let c1275: T = self.obs[23usize][0usize];
+            let c1276: T = self.obs[23usize][1usize];
+            let c1277: T = reference.track[23usize][0usize];
+            let c1301: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(-0.02561299058090667);
-            let c1284: T = c1258 - c1283;
-            let c1285: T = c1
+            let c1302: T = c1276 - c1301;
+            let c1303: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(-0.0241103258008544);
-            let c1286: T = c1284 - c1285;
-            let c1287: T = c2
+            let c1304: T = c1302 - c1303;
+            let c1305: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(-0.022300551300630765);
-            let c1288: T = c1286 - c1287;
-            let c1289: T = c3
+            let c1306: T = c1304 - c1305;
+            let c1307: T = c3
                 * <T as ::mpc_runtime::Scalar>::constant(0.2963522125732336);
-            let c1290: T = c1288 - c1289;
-            let c1291: T = c1282 - c1259;
-            let c1293: T = c1291
+            let c1308: T = c1306 - c1307;
+            let c1309: T = c1275 - c1277;
+            let c1311: T = c1309
                 * <T as ::mpc_runtime::Scalar>::constant(1.1862356996196293);
-            let c1294: T = c1235 + c1293;
-            let c1297: T = <T as ::mpc_runtime::Scalar>::constant(1.310672618242331)
-                * c1291;
-            let c1298: T = c1239 + c1297;
-            let c1301: T = <T as ::mpc_runtime::Scalar>::constant(1.426826652767887)
-                * c1291;
-            let c1302: T = c1243 + c1301;
-            let c1306: T = c1291
+            let c1312: T = c1253 + c1311;
+            let c1315: T = <T as ::mpc_runtime::Scalar>::constant(1.310672618242331)
+                * c1309;
+            let c1316: T = c1257 + c1315;
+            let c1319: T = <T as ::mpc_runtime::Scalar>::constant(1.426826652767887)
+                * c1309;
+            let c1320: T = c1261 + c1319;
+            let c1324: T = c1309
                 * <T as ::mpc_runtime::Scalar>::constant(29.720273983341055);
-            let c1307: T = c1248 + c1306;
-            let c1316: T = self.obs[24usize][0usize];
-            let c1317: T = self.obs[24usize][1usize];
-            let c1318: T = reference.track[24usize][0usize];
-            let c1334: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.010550594650888557);
-            let c1335: T = c1316 - c1334;
-            let c1336: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.011862356996196293);
-            let c1337: T = c1335 - c1336;
-            let c1338: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.01310672618242331);
-            let c1339: T = c1337 - c1338;
-            let c1340: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.31147100636108943);
-            let c1341: T = c1339 - c1340;
-            let c1342: T = c0
+            let c1325: T = c1266 + c1324;
+            let c1334: T = self.obs[24usize][0usize];
+            let c1335: T = self.obs[24usize][1usize];
+            let c1336: T = reference.track[24usize][0usize];
+            let c1360: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(-0.026805869751358888);
-            let c1343: T = c1317 - c1342;
-            let c1344: T = c1
+            let c1361: T = c1335 - c1360;
+            let c1362: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(-0.02561299058090667);
-            let c1345: T = c1343 - c1344;
-            let c1346: T = c2
+            let c1363: T = c1361 - c1362;
+            let c1364: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(-0.0241103258008544);
-            let c1347: T = c1345 - c1346;
-            let c1348: T = c3
+            let c1365: T = c1363 - c1364;
+            let c1366: T = c3
                 * <T as ::mpc_runtime::Scalar>::constant(0.27405166127260283);
-            let c1349: T = c1347 - c1348;
-            let c1350: T = c1341 - c1318;
-            let c1352: T = c1350
+            let c1367: T = c1365 - c1366;
+            let c1368: T = c1334 - c1336;
+            let c1370: T = c1368
                 * <T as ::mpc_runtime::Scalar>::constant(1.0550594650888556);
-            let c1353: T = c1294 + c1352;
-            let c1356: T = <T as ::mpc_runtime::Scalar>::constant(1.1862356996196293)
-                * c1350;
-            let c1357: T = c1298 + c1356;
-            let c1360: T = <T as ::mpc_runtime::Scalar>::constant(1.310672618242331)
-                * c1350;
-            let c1361: T = c1302 + c1360;
-            let c1365: T = c1350
+            let c1371: T = c1312 + c1370;
+            let c1374: T = <T as ::mpc_runtime::Scalar>::constant(1.1862356996196293)
+                * c1368;
+            let c1375: T = c1316 + c1374;
+            let c1378: T = <T as ::mpc_runtime::Scalar>::constant(1.310672618242331)
+                * c1368;
+            let c1379: T = c1320 + c1378;
+            let c1383: T = c1368
                 * <T as ::mpc_runtime::Scalar>::constant(31.14710063610894);
-            let c1366: T = c1307 + c1365;
-            let c1375: T = self.obs[25usize][0usize];
-            let c1376: T = self.obs[25usize][1usize];
-            let c1377: T = reference.track[25usize][0usize];
-            let c1393: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.009186929668424508);
-            let c1394: T = c1375 - c1393;
-            let c1395: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.010550594650888557);
-            let c1396: T = c1394 - c1395;
-            let c1397: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.011862356996196293);
-            let c1398: T = c1396 - c1397;
-            let c1399: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.3245777325435128);
-            let c1400: T = c1398 - c1399;
-            let c1401: T = c0
+            let c1384: T = c1325 + c1383;
+            let c1393: T = self.obs[25usize][0usize];
+            let c1394: T = self.obs[25usize][1usize];
+            let c1395: T = reference.track[25usize][0usize];
+            let c1419: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(-0.02768942652910133);
-            let c1402: T = c1376 - c1401;
-            let c1403: T = c1
+            let c1420: T = c1394 - c1419;
+            let c1421: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(-0.026805869751358888);
-            let c1404: T = c1402 - c1403;
-            let c1405: T = c2
+            let c1422: T = c1420 - c1421;
+            let c1423: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(-0.02561299058090667);
-            let c1406: T = c1404 - c1405;
-            let c1407: T = c3
+            let c1424: T = c1422 - c1423;
+            let c1425: T = c3
                 * <T as ::mpc_runtime::Scalar>::constant(0.2499413354717484);
-            let c1408: T = c1406 - c1407;
-            let c1409: T = c1400 - c1377;
-            let c1411: T = c1409
+            let c1426: T = c1424 - c1425;
+            let c1427: T = c1393 - c1395;
+            let c1429: T = c1427
                 * <T as ::mpc_runtime::Scalar>::constant(0.9186929668424508);
-            let c1412: T = c1353 + c1411;
-            let c1415: T = <T as ::mpc_runtime::Scalar>::constant(1.0550594650888556)
-                * c1409;
-            let c1416: T = c1357 + c1415;
-            let c1419: T = <T as ::mpc_runtime::Scalar>::constant(1.1862356996196293)
-                * c1409;
-            let c1420: T = c1361 + c1419;
-            let c1424: T = c1409
+            let c1430: T = c1371 + c1429;
+            let c1433: T = <T as ::mpc_runtime::Scalar>::constant(1.0550594650888556)
+                * c1427;
+            let c1434: T = c1375 + c1433;
+            let c1437: T = <T as ::mpc_runtime::Scalar>::constant(1.1862356996196293)
+                * c1427;
+            let c1438: T = c1379 + c1437;
+            let c1442: T = c1427
                 * <T as ::mpc_runtime::Scalar>::constant(32.45777325435128);
-            let c1425: T = c1366 + c1424;
-            let c1434: T = self.obs[26usize][0usize];
-            let c1435: T = self.obs[26usize][1usize];
-            let c1436: T = reference.track[26usize][0usize];
-            let c1452: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.007786753539124515);
-            let c1453: T = c1434 - c1452;
-            let c1454: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.009186929668424508);
-            let c1455: T = c1453 - c1454;
-            let c1456: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.010550594650888557);
-            let c1457: T = c1455 - c1456;
-            let c1458: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.3364400895397091);
-            let c1459: T = c1457 - c1458;
-            let c1460: T = c0
+            let c1443: T = c1384 + c1442;
+            let c1452: T = self.obs[26usize][0usize];
+            let c1453: T = self.obs[26usize][1usize];
+            let c1454: T = reference.track[26usize][0usize];
+            let c1478: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(-0.028267135614671608);
-            let c1461: T = c1435 - c1460;
-            let c1462: T = c1
+            let c1479: T = c1453 - c1478;
+            let c1480: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(-0.02768942652910133);
-            let c1463: T = c1461 - c1462;
-            let c1464: T = c2
+            let c1481: T = c1479 - c1480;
+            let c1482: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(-0.026805869751358888);
-            let c1465: T = c1463 - c1464;
-            let c1466: T = c3
+            let c1483: T = c1481 - c1482;
+            let c1484: T = c3
                 * <T as ::mpc_runtime::Scalar>::constant(0.22432834489084172);
-            let c1467: T = c1465 - c1466;
-            let c1468: T = c1459 - c1436;
-            let c1470: T = c1468
+            let c1485: T = c1483 - c1484;
+            let c1486: T = c1452 - c1454;
+            let c1488: T = c1486
                 * <T as ::mpc_runtime::Scalar>::constant(0.7786753539124516);
-            let c1471: T = c1412 + c1470;
-            let c1474: T = <T as ::mpc_runtime::Scalar>::constant(0.9186929668424508)
-                * c1468;
-            let c1475: T = c1416 + c1474;
-            let c1478: T = <T as ::mpc_runtime::Scalar>::constant(1.0550594650888556)
-                * c1468;
-            let c1479: T = c1420 + c1478;
-            let c1483: T = c1468
+            let c1489: T = c1430 + c1488;
+            let c1492: T = <T as ::mpc_runtime::Scalar>::constant(0.9186929668424508)
+                * c1486;
+            let c1493: T = c1434 + c1492;
+            let c1496: T = <T as ::mpc_runtime::Scalar>::constant(1.0550594650888556)
+                * c1486;
+            let c1497: T = c1438 + c1496;
+            let c1501: T = c1486
                 * <T as ::mpc_runtime::Scalar>::constant(33.64400895397091);
-            let c1484: T = c1425 + c1483;
-            let c1493: T = self.obs[27usize][0usize];
-            let c1494: T = self.obs[27usize][1usize];
-            let c1495: T = reference.track[27usize][0usize];
-            let c1511: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.006365211853401731);
-            let c1512: T = c1493 - c1511;
-            let c1513: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.007786753539124515);
-            let c1514: T = c1512 - c1513;
-            let c1515: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.009186929668424508);
-            let c1516: T = c1514 - c1515;
-            let c1517: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.34699068419059764);
-            let c1518: T = c1516 - c1517;
-            let c1519: T = c0
+            let c1502: T = c1443 + c1501;
+            let c1511: T = self.obs[27usize][0usize];
+            let c1512: T = self.obs[27usize][1usize];
+            let c1513: T = reference.track[27usize][0usize];
+            let c1537: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(-0.028545331077859313);
-            let c1520: T = c1494 - c1519;
-            let c1521: T = c1
+            let c1538: T = c1512 - c1537;
+            let c1539: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(-0.028267135614671608);
-            let c1522: T = c1520 - c1521;
-            let c1523: T = c2
+            let c1540: T = c1538 - c1539;
+            let c1541: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(-0.02768942652910133);
-            let c1524: T = c1522 - c1523;
-            let c1525: T = c3
+            let c1542: T = c1540 - c1541;
+            let c1543: T = c3
                 * <T as ::mpc_runtime::Scalar>::constant(0.19752247513948284);
-            let c1526: T = c1524 - c1525;
-            let c1527: T = c1518 - c1495;
-            let c1529: T = c1527
+            let c1544: T = c1542 - c1543;
+            let c1545: T = c1511 - c1513;
+            let c1547: T = c1545
                 * <T as ::mpc_runtime::Scalar>::constant(0.6365211853401731);
-            let c1530: T = c1471 + c1529;
-            let c1533: T = <T as ::mpc_runtime::Scalar>::constant(0.7786753539124516)
-                * c1527;
-            let c1534: T = c1475 + c1533;
-            let c1537: T = <T as ::mpc_runtime::Scalar>::constant(0.9186929668424508)
-                * c1527;
-            let c1538: T = c1479 + c1537;
-            let c1542: T = c1527
+            let c1548: T = c1489 + c1547;
+            let c1551: T = <T as ::mpc_runtime::Scalar>::constant(0.7786753539124516)
+                * c1545;
+            let c1552: T = c1493 + c1551;
+            let c1555: T = <T as ::mpc_runtime::Scalar>::constant(0.9186929668424508)
+                * c1545;
+            let c1556: T = c1497 + c1555;
+            let c1560: T = c1545
                 * <T as ::mpc_runtime::Scalar>::constant(34.69906841905976);
-            let c1543: T = c1484 + c1542;
-            let c1552: T = self.obs[28usize][0usize];
-            let c1553: T = self.obs[28usize][1usize];
-            let c1554: T = reference.track[28usize][0usize];
-            let c1570: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.0049370656006857945);
-            let c1571: T = c1552 - c1570;
-            let c1572: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.006365211853401731);
-            let c1573: T = c1571 - c1572;
-            let c1574: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.007786753539124515);
-            let c1575: T = c1573 - c1574;
-            let c1576: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.35617761385902214);
-            let c1577: T = c1575 - c1576;
-            let c1578: T = c0
+            let c1561: T = c1502 + c1560;
+            let c1570: T = self.obs[28usize][0usize];
+            let c1571: T = self.obs[28usize][1usize];
+            let c1572: T = reference.track[28usize][0usize];
+            let c1596: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(-0.02853303220179662);
-            let c1579: T = c1553 - c1578;
-            let c1580: T = c1
+            let c1597: T = c1571 - c1596;
+            let c1598: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(-0.028545331077859313);
-            let c1581: T = c1579 - c1580;
-            let c1582: T = c2
+            let c1599: T = c1597 - c1598;
+            let c1600: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(-0.028267135614671608);
-            let c1583: T = c1581 - c1582;
-            let c1584: T = c3
+            let c1601: T = c1599 - c1600;
+            let c1602: T = c3
                 * <T as ::mpc_runtime::Scalar>::constant(0.1698330486103815);
-            let c1585: T = c1583 - c1584;
-            let c1586: T = c1577 - c1554;
-            let c1588: T = c1586
+            let c1603: T = c1601 - c1602;
+            let c1604: T = c1570 - c1572;
+            let c1606: T = c1604
                 * <T as ::mpc_runtime::Scalar>::constant(0.49370656006857944);
-            let c1589: T = c1530 + c1588;
-            let c1592: T = <T as ::mpc_runtime::Scalar>::constant(0.6365211853401731)
-                * c1586;
-            let c1593: T = c1534 + c1592;
-            let c1596: T = <T as ::mpc_runtime::Scalar>::constant(0.7786753539124516)
-                * c1586;
-            let c1597: T = c1538 + c1596;
-            let c1601: T = c1586
+            let c1607: T = c1548 + c1606;
+            let c1610: T = <T as ::mpc_runtime::Scalar>::constant(0.6365211853401731)
+                * c1604;
+            let c1611: T = c1552 + c1610;
+            let c1614: T = <T as ::mpc_runtime::Scalar>::constant(0.7786753539124516)
+                * c1604;
+            let c1615: T = c1556 + c1614;
+            let c1619: T = c1604
                 * <T as ::mpc_runtime::Scalar>::constant(35.61776138590221);
-            let c1602: T = c1543 + c1601;
-            let c1611: T = self.obs[29usize][0usize];
-            let c1612: T = self.obs[29usize][1usize];
-            let c1613: T = reference.track[29usize][0usize];
-            let c1614: T = reference.track[29usize][1usize];
-            let c1629: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.003516561673835395);
-            let c1630: T = c1611 - c1629;
-            let c1631: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.0049370656006857945);
-            let c1632: T = c1630 - c1631;
-            let c1633: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.006365211853401731);
-            let c1634: T = c1632 - c1633;
-            let c1635: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.36396436739814664);
-            let c1636: T = c1634 - c1635;
-            let c1637: T = c0
+            let c1620: T = c1561 + c1619;
+            let c1629: T = self.obs[29usize][0usize];
+            let c1630: T = self.obs[29usize][1usize];
+            let c1631: T = reference.track[29usize][0usize];
+            let c1632: T = reference.track[29usize][1usize];
+            let c1655: T = c0
                 * <T as ::mpc_runtime::Scalar>::constant(-0.028241749855555744);
-            let c1638: T = c1612 - c1637;
-            let c1639: T = c1
+            let c1656: T = c1630 - c1655;
+            let c1657: T = c1
                 * <T as ::mpc_runtime::Scalar>::constant(-0.02853303220179662);
-            let c1640: T = c1638 - c1639;
-            let c1641: T = c2
+            let c1658: T = c1656 - c1657;
+            let c1659: T = c2
                 * <T as ::mpc_runtime::Scalar>::constant(-0.028545331077859313);
-            let c1642: T = c1640 - c1641;
-            let c1643: T = c3
+            let c1660: T = c1658 - c1659;
+            let c1661: T = c3
                 * <T as ::mpc_runtime::Scalar>::constant(0.1415659129957099);
-            let c1644: T = c1642 - c1643;
-            let c1645: T = c1636 - c1613;
-            let c1647: T = c1645
+            let c1662: T = c1660 - c1661;
+            let c1663: T = c1629 - c1631;
+            let c1665: T = c1663
                 * <T as ::mpc_runtime::Scalar>::constant(0.3516561673835395);
-            let c1648: T = c1589 + c1647;
-            let c1651: T = <T as ::mpc_runtime::Scalar>::constant(0.49370656006857944)
-                * c1645;
-            let c1652: T = c1593 + c1651;
-            let c1655: T = <T as ::mpc_runtime::Scalar>::constant(0.6365211853401731)
-                * c1645;
-            let c1656: T = c1597 + c1655;
-            let c1660: T = c1645
+            let c1666: T = c1607 + c1665;
+            let c1669: T = <T as ::mpc_runtime::Scalar>::constant(0.49370656006857944)
+                * c1663;
+            let c1670: T = c1611 + c1669;
+            let c1673: T = <T as ::mpc_runtime::Scalar>::constant(0.6365211853401731)
+                * c1663;
+            let c1674: T = c1615 + c1673;
+            let c1678: T = c1663
                 * <T as ::mpc_runtime::Scalar>::constant(36.39643673981466);
-            let c1661: T = c1602 + c1660;
-            let c1672: T = c1645
+            let c1679: T = c1620 + c1678;
+            let c1690: T = c1663
                 * <T as ::mpc_runtime::Scalar>::constant(0.703312334767079);
-            let c1673: T = c1648 + c1672;
-            let c1677: T = c1645
+            let c1691: T = c1666 + c1690;
+            let c1695: T = c1663
                 * <T as ::mpc_runtime::Scalar>::constant(0.9874131201371589);
-            let c1678: T = c1652 + c1677;
-            let c1684: T = c1645
+            let c1696: T = c1670 + c1695;
+            let c1702: T = c1663
                 * <T as ::mpc_runtime::Scalar>::constant(1.2730423706803462);
-            let c1685: T = c1656 + c1684;
-            let c1693: T = c1645
+            let c1703: T = c1674 + c1702;
+            let c1711: T = c1663
                 * <T as ::mpc_runtime::Scalar>::constant(72.79287347962932);
-            let c1694: T = c1661 + c1693;
-            let c1703: T = c1644 - c1614;
-            let c1706: T = c1703
+            let c1712: T = c1679 + c1711;
+            let c1721: T = c1630 - c1632;
+            let c1724: T = c1721
                 * <T as ::mpc_runtime::Scalar>::constant(-0.5648349971111148);
-            let c1707: T = c1673 + c1706;
-            let c1711: T = c1703
+            let c1725: T = c1691 + c1724;
+            let c1729: T = c1721
                 * <T as ::mpc_runtime::Scalar>::constant(-0.5706606440359324);
-            let c1712: T = c1678 + c1711;
-            let c1718: T = c1703
+            let c1730: T = c1696 + c1729;
+            let c1736: T = c1721
                 * <T as ::mpc_runtime::Scalar>::constant(-0.5709066215571863);
-            let c1719: T = c1685 + c1718;
-            let c1727: T = c1703
+            let c1737: T = c1703 + c1736;
+            let c1745: T = c1721
                 * <T as ::mpc_runtime::Scalar>::constant(2.8313182599141977);
-            let c1728: T = c1694 + c1727;
-            self.qp.g[0usize] = c1707;
-            self.qp.g[1usize] = c1712;
-            self.qp.g[2usize] = c1719;
-            self.qp.g[3usize] = c1728;
-            self.offset[0usize + 0usize] = c27;
-            self.offset[30usize + 0usize] = c27;
-            self.offset[0usize + 1usize] = c52;
-            self.offset[30usize + 1usize] = c52;
-            self.offset[0usize + 2usize] = c84;
-            self.offset[30usize + 2usize] = c84;
-            self.offset[0usize + 3usize] = c123;
-            self.offset[30usize + 3usize] = c123;
-            self.offset[0usize + 4usize] = c169;
-            self.offset[30usize + 4usize] = c169;
-            self.offset[0usize + 5usize] = c228;
-            self.offset[30usize + 5usize] = c228;
-            self.offset[0usize + 6usize] = c287;
-            self.offset[30usize + 6usize] = c287;
-            self.offset[0usize + 7usize] = c346;
-            self.offset[30usize + 7usize] = c346;
-            self.offset[0usize + 8usize] = c405;
-            self.offset[30usize + 8usize] = c405;
-            self.offset[0usize + 9usize] = c464;
-            self.offset[30usize + 9usize] = c464;
-            self.offset[0usize + 10usize] = c523;
-            self.offset[30usize + 10usize] = c523;
-            self.offset[0usize + 11usize] = c582;
-            self.offset[30usize + 11usize] = c582;
-            self.offset[0usize + 12usize] = c641;
-            self.offset[30usize + 12usize] = c641;
-            self.offset[0usize + 13usize] = c700;
-            self.offset[30usize + 13usize] = c700;
-            self.offset[0usize + 14usize] = c759;
-            self.offset[30usize + 14usize] = c759;
-            self.offset[0usize + 15usize] = c818;
-            self.offset[30usize + 15usize] = c818;
-            self.offset[0usize + 16usize] = c877;
-            self.offset[30usize + 16usize] = c877;
-            self.offset[0usize + 17usize] = c936;
-            self.offset[30usize + 17usize] = c936;
-            self.offset[0usize + 18usize] = c995;
-            self.offset[30usize + 18usize] = c995;
-            self.offset[0usize + 19usize] = c1054;
-            self.offset[30usize + 19usize] = c1054;
-            self.offset[0usize + 20usize] = c1113;
-            self.offset[30usize + 20usize] = c1113;
-            self.offset[0usize + 21usize] = c1172;
-            self.offset[30usize + 21usize] = c1172;
-            self.offset[0usize + 22usize] = c1231;
-            self.offset[30usize + 22usize] = c1231;
-            self.offset[0usize + 23usize] = c1290;
-            self.offset[30usize + 23usize] = c1290;
-            self.offset[0usize + 24usize] = c1349;
-            self.offset[30usize + 24usize] = c1349;
-            self.offset[0usize + 25usize] = c1408;
-            self.offset[30usize + 25usize] = c1408;
-            self.offset[0usize + 26usize] = c1467;
-            self.offset[30usize + 26usize] = c1467;
-            self.offset[0usize + 27usize] = c1526;
-            self.offset[30usize + 27usize] = c1526;
-            self.offset[0usize + 28usize] = c1585;
-            self.offset[30usize + 28usize] = c1585;
-            self.offset[0usize + 29usize] = c1644;
-            self.offset[30usize + 29usize] = c1644;
+            let c1746: T = c1712 + c1745;
+            self.qp.g[0usize] = c1725;
+            self.qp.g[1usize] = c1730;
+            self.qp.g[2usize] = c1737;
+            self.qp.g[3usize] = c1746;
+            self.offset[0usize + 0usize] = c45;
+            self.offset[30usize + 0usize] = c45;
+            self.offset[0usize + 1usize] = c70;
+            self.offset[30usize + 1usize] = c70;
+            self.offset[0usize + 2usize] = c102;
+            self.offset[30usize + 2usize] = c102;
+            self.offset[0usize + 3usize] = c141;
+            self.offset[30usize + 3usize] = c141;
+            self.offset[0usize + 4usize] = c187;
+            self.offset[30usize + 4usize] = c187;
+            self.offset[0usize + 5usize] = c246;
+            self.offset[30usize + 5usize] = c246;
+            self.offset[0usize + 6usize] = c305;
+            self.offset[30usize + 6usize] = c305;
+            self.offset[0usize + 7usize] = c364;
+            self.offset[30usize + 7usize] = c364;
+            self.offset[0usize + 8usize] = c423;
+            self.offset[30usize + 8usize] = c423;
+            self.offset[0usize + 9usize] = c482;
+            self.offset[30usize + 9usize] = c482;
+            self.offset[0usize + 10usize] = c541;
+            self.offset[30usize + 10usize] = c541;
+            self.offset[0usize + 11usize] = c600;
+            self.offset[30usize + 11usize] = c600;
+            self.offset[0usize + 12usize] = c659;
+            self.offset[30usize + 12usize] = c659;
+            self.offset[0usize + 13usize] = c718;
+            self.offset[30usize + 13usize] = c718;
+            self.offset[0usize + 14usize] = c777;
+            self.offset[30usize + 14usize] = c777;
+            self.offset[0usize + 15usize] = c836;
+            self.offset[30usize + 15usize] = c836;
+            self.offset[0usize + 16usize] = c895;
+            self.offset[30usize + 16usize] = c895;
+            self.offset[0usize + 17usize] = c954;
+            self.offset[30usize + 17usize] = c954;
+            self.offset[0usize + 18usize] = c1013;
+            self.offset[30usize + 18usize] = c1013;
+            self.offset[0usize + 19usize] = c1072;
+            self.offset[30usize + 19usize] = c1072;
+            self.offset[0usize + 20usize] = c1131;
+            self.offset[30usize + 20usize] = c1131;
+            self.offset[0usize + 21usize] = c1190;
+            self.offset[30usize + 21usize] = c1190;
+            self.offset[0usize + 22usize] = c1249;
+            self.offset[30usize + 22usize] = c1249;
+            self.offset[0usize + 23usize] = c1308;
+            self.offset[30usize + 23usize] = c1308;
+            self.offset[0usize + 24usize] = c1367;
+            self.offset[30usize + 24usize] = c1367;
+            self.offset[0usize + 25usize] = c1426;
+            self.offset[30usize + 25usize] = c1426;
+            self.offset[0usize + 26usize] = c1485;
+            self.offset[30usize + 26usize] = c1485;
+            self.offset[0usize + 27usize] = c1544;
+            self.offset[30usize + 27usize] = c1544;
+            self.offset[0usize + 28usize] = c1603;
+            self.offset[30usize + 28usize] = c1603;
+            self.offset[0usize + 29usize] = c1662;
+            self.offset[30usize + 29usize] = c1662;
+        }
+        for a in 0..4usize {
+            let mut s = <T as ::mpc_runtime::Real>::ZERO;
+            for b in 0..4usize {
+                s += self.qp.h[a][b] * self.ubar[b];
+            }
+            self.qp.g[a] -= s;
         }
         let mut lo = [-<T as ::mpc_runtime::Real>::INFINITY; 1usize];
         let mut hi = [<T as ::mpc_runtime::Real>::INFINITY; 1usize];

@@ -1191,7 +1191,7 @@ impl Quadrotor {
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
     /// derivatives, condensing) and one prediction, counted in the macro; an SQP
     /// iteration repeats it.
-    pub const GENERATED_OPERATIONS: usize = 23641usize;
+    pub const GENERATED_OPERATIONS: usize = 23209usize;
     /// Whether the condensing code is unrolled over the stages (else a loop).
     pub const UNROLLED: bool = false;
 }
@@ -1360,16 +1360,34 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         {
+            let c0: T = self.ubar[0usize];
+            let c1: T = self.ubar[1usize];
+            let c2: T = self.ubar[2usize];
+            let c3: T = self.ubar[3usize];
+            let c4: T = self.ubar[4usize];
+            let c5: T = self.ubar[5usize];
             let c6: T = uref[0usize];
             let c7: T = uref[1usize];
             let c13: T = c6 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
             let c14: T = c7 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            self.gsum[0usize] = c13;
-            self.gsum[1usize] = c14;
-            self.gsum[2usize] = c13;
-            self.gsum[3usize] = c14;
-            self.gsum[4usize] = c13;
-            self.gsum[5usize] = c14;
+            let c15: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.1);
+            let c16: T = c13 + c15;
+            let c17: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.1);
+            let c18: T = c14 + c17;
+            let c19: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.1);
+            let c20: T = c13 + c19;
+            let c21: T = c3 * <T as ::mpc_runtime::Scalar>::constant(0.1);
+            let c22: T = c14 + c21;
+            let c23: T = c4 * <T as ::mpc_runtime::Scalar>::constant(0.1);
+            let c24: T = c13 + c23;
+            let c25: T = c5 * <T as ::mpc_runtime::Scalar>::constant(0.1);
+            let c26: T = c14 + c25;
+            self.gsum[0usize] = c16;
+            self.gsum[1usize] = c18;
+            self.gsum[2usize] = c20;
+            self.gsum[3usize] = c22;
+            self.gsum[4usize] = c24;
+            self.gsum[5usize] = c26;
         }
         self.hsum[0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.1);
         self.hsum[1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
@@ -1705,30 +1723,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
                 let c308: T = c41 + c307;
                 let c309: T = c72 * <T as ::mpc_runtime::Scalar>::constant(-1.875);
                 let c310: T = c42 + c309;
-                let c311: T = c0 * c114;
-                let c312: T = c95 - c311;
-                let c313: T = c1 * c122;
-                let c314: T = c312 - c313;
-                let c315: T = c2 * c130;
-                let c316: T = c314 - c315;
-                let c317: T = c3 * c138;
-                let c318: T = c316 - c317;
-                let c319: T = c4 * c146;
-                let c320: T = c318 - c319;
-                let c321: T = c5 * c154;
-                let c322: T = c320 - c321;
-                let c323: T = c0 * c162;
-                let c324: T = c96 - c323;
-                let c325: T = c1 * c170;
-                let c326: T = c324 - c325;
-                let c327: T = c2 * c178;
-                let c328: T = c326 - c327;
-                let c329: T = c3 * c186;
-                let c330: T = c328 - c329;
-                let c331: T = c4 * c194;
-                let c332: T = c330 - c331;
-                let c333: T = c5 * c202;
-                let c334: T = c332 - c333;
                 let c335: T = c0 * c206;
                 let c336: T = c97 - c335;
                 let c337: T = c1 * c210;
@@ -1741,7 +1735,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
                 let c344: T = c342 - c343;
                 let c345: T = c5 * c226;
                 let c346: T = c344 - c345;
-                let c383: T = c322 - c101;
+                let c383: T = c95 - c101;
                 let c385: T = c114 * <T as ::mpc_runtime::Scalar>::constant(40.0);
                 let c386: T = c383 * c385;
                 let c387: T = c64 + c386;
@@ -1802,7 +1796,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
                 let c442: T = c62 + c441;
                 let c443: T = c154 * c430;
                 let c444: T = c63 + c443;
-                let c445: T = c334 - c102;
+                let c445: T = c96 - c102;
                 let c446: T = c162 * <T as ::mpc_runtime::Scalar>::constant(40.0);
                 let c447: T = c445 * c446;
                 let c448: T = c387 + c447;
@@ -1863,7 +1857,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
                 let c503: T = c442 + c502;
                 let c504: T = c202 * c491;
                 let c505: T = c444 + c504;
-                let c506: T = c346 - c103;
+                let c506: T = c97 - c103;
                 let c508: T = c206 * <T as ::mpc_runtime::Scalar>::constant(2.0);
                 let c509: T = c506 * c508;
                 let c510: T = c448 + c509;
@@ -2326,30 +2320,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
                     let c308: T = c41 + c307;
                     let c309: T = c72 * <T as ::mpc_runtime::Scalar>::constant(-1.875);
                     let c310: T = c42 + c309;
-                    let c311: T = c0 * c114;
-                    let c312: T = c95 - c311;
-                    let c313: T = c1 * c122;
-                    let c314: T = c312 - c313;
-                    let c315: T = c2 * c130;
-                    let c316: T = c314 - c315;
-                    let c317: T = c3 * c138;
-                    let c318: T = c316 - c317;
-                    let c319: T = c4 * c146;
-                    let c320: T = c318 - c319;
-                    let c321: T = c5 * c154;
-                    let c322: T = c320 - c321;
-                    let c323: T = c0 * c162;
-                    let c324: T = c96 - c323;
-                    let c325: T = c1 * c170;
-                    let c326: T = c324 - c325;
-                    let c327: T = c2 * c178;
-                    let c328: T = c326 - c327;
-                    let c329: T = c3 * c186;
-                    let c330: T = c328 - c329;
-                    let c331: T = c4 * c194;
-                    let c332: T = c330 - c331;
-                    let c333: T = c5 * c202;
-                    let c334: T = c332 - c333;
                     let c335: T = c0 * c206;
                     let c336: T = c97 - c335;
                     let c337: T = c1 * c210;
@@ -2362,43 +2332,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
                     let c344: T = c342 - c343;
                     let c345: T = c5 * c226;
                     let c346: T = c344 - c345;
-                    let c347: T = c0 * c232;
-                    let c348: T = c98 - c347;
-                    let c349: T = c1 * c238;
-                    let c350: T = c348 - c349;
-                    let c351: T = c2 * c244;
-                    let c352: T = c350 - c351;
-                    let c353: T = c3 * c250;
-                    let c354: T = c352 - c353;
-                    let c355: T = c4 * c256;
-                    let c356: T = c354 - c355;
-                    let c357: T = c5 * c262;
-                    let c358: T = c356 - c357;
-                    let c359: T = c0 * c268;
-                    let c360: T = c99 - c359;
-                    let c361: T = c1 * c274;
-                    let c362: T = c360 - c361;
-                    let c363: T = c2 * c280;
-                    let c364: T = c362 - c363;
-                    let c365: T = c3 * c286;
-                    let c366: T = c364 - c365;
-                    let c367: T = c4 * c292;
-                    let c368: T = c366 - c367;
-                    let c369: T = c5 * c298;
-                    let c370: T = c368 - c369;
-                    let c371: T = c0 * c300;
-                    let c372: T = c100 - c371;
-                    let c373: T = c1 * c302;
-                    let c374: T = c372 - c373;
-                    let c375: T = c2 * c304;
-                    let c376: T = c374 - c375;
-                    let c377: T = c3 * c306;
-                    let c378: T = c376 - c377;
-                    let c379: T = c4 * c308;
-                    let c380: T = c378 - c379;
-                    let c381: T = c5 * c310;
-                    let c382: T = c380 - c381;
-                    let c383: T = c322 - c101;
+                    let c383: T = c95 - c101;
                     let c385: T = c114 * <T as ::mpc_runtime::Scalar>::constant(40.0);
                     let c386: T = c383 * c385;
                     let c387: T = c64 + c386;
@@ -2459,7 +2393,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
                     let c442: T = c62 + c441;
                     let c443: T = c154 * c430;
                     let c444: T = c63 + c443;
-                    let c445: T = c334 - c102;
+                    let c445: T = c96 - c102;
                     let c446: T = c162 * <T as ::mpc_runtime::Scalar>::constant(40.0);
                     let c447: T = c445 * c446;
                     let c448: T = c387 + c447;
@@ -2520,7 +2454,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
                     let c503: T = c442 + c502;
                     let c504: T = c202 * c491;
                     let c505: T = c444 + c504;
-                    let c506: T = c346 - c103;
+                    let c506: T = c97 - c103;
                     let c508: T = c206 * <T as ::mpc_runtime::Scalar>::constant(2.0);
                     let c509: T = c506 * c508;
                     let c510: T = c448 + c509;
@@ -2581,7 +2515,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
                     let c565: T = c503 + c564;
                     let c566: T = c226 * c553;
                     let c567: T = c505 + c566;
-                    let c568: T = c358 - c104;
+                    let c568: T = c98 - c104;
                     let c570: T = c232 * <T as ::mpc_runtime::Scalar>::constant(10.0);
                     let c571: T = c568 * c570;
                     let c572: T = c510 + c571;
@@ -2642,7 +2576,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
                     let c627: T = c565 + c626;
                     let c628: T = c262 * c615;
                     let c629: T = c567 + c628;
-                    let c630: T = c370 - c105;
+                    let c630: T = c99 - c105;
                     let c631: T = c268 * <T as ::mpc_runtime::Scalar>::constant(10.0);
                     let c632: T = c630 * c631;
                     let c633: T = c572 + c632;
@@ -2703,7 +2637,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
                     let c688: T = c627 + c687;
                     let c689: T = c298 * c676;
                     let c690: T = c629 + c689;
-                    let c691: T = c382 - c106;
+                    let c691: T = c100 - c106;
                     let c692: T = c300 * <T as ::mpc_runtime::Scalar>::constant(2.0);
                     let c693: T = c691 * c692;
                     let c694: T = c633 + c693;
@@ -2852,6 +2786,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
         }
         for a in 0..6usize {
             self.qp.g[a] = self.gsum[a];
+        }
+        for a in 0..6usize {
+            let mut s = <T as ::mpc_runtime::Real>::ZERO;
+            for b in 0..6usize {
+                s += self.qp.h[a][b] * self.ubar[b];
+            }
+            self.qp.g[a] -= s;
         }
         let mut lo = [-<T as ::mpc_runtime::Real>::INFINITY; 2usize];
         let mut hi = [<T as ::mpc_runtime::Real>::INFINITY; 2usize];

@@ -365,7 +365,7 @@ impl RateLimited {
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
     /// derivatives, condensing) and one prediction, counted in the macro; an SQP
     /// iteration repeats it.
-    pub const GENERATED_OPERATIONS: usize = 950usize;
+    pub const GENERATED_OPERATIONS: usize = 794usize;
     /// Whether the condensing code is unrolled over the stages (else a loop).
     pub const UNROLLED: bool = true;
     /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`.
@@ -792,915 +792,553 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
             let c19: T = c9 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
             let c20: T = c11 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
             let c21: T = c19 + c20;
-            let c29: T = self.obs[0usize][0usize];
-            let c30: T = self.obs[0usize][1usize];
-            let c31: T = reference.track[0usize][0usize];
-            let c32: T = reference.track[0usize][1usize];
-            let c33: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-            let c34: T = c29 - c33;
-            let c35: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-            let c36: T = c30 - c35;
-            let c37: T = c34 - c31;
-            let c39: T = c18 + c37;
-            let c41: T = c36 - c32;
-            let c42: T = c21 + c41;
-            let c43: T = self.obs[1usize][0usize];
-            let c44: T = self.obs[1usize][1usize];
-            let c45: T = reference.track[1usize][0usize];
-            let c46: T = reference.track[1usize][1usize];
-            let c51: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.095);
-            let c52: T = c43 - c51;
-            let c53: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.0020000000000000005);
-            let c54: T = c52 - c53;
-            let c55: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-            let c56: T = c54 - c55;
-            let c57: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.003);
-            let c58: T = c44 - c57;
-            let c59: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.096);
-            let c60: T = c58 - c59;
-            let c61: T = c3 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-            let c62: T = c60 - c61;
-            let c63: T = c56 - c45;
-            let c64: T = <T as ::mpc_runtime::Scalar>::constant(0.95) * c63;
-            let c65: T = c39 + c64;
-            let c68: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                * c63;
-            let c69: T = c42 + c68;
-            let c73: T = c15 + c63;
-            let c75: T = c62 - c46;
-            let c76: T = <T as ::mpc_runtime::Scalar>::constant(0.03) * c75;
-            let c77: T = c65 + c76;
-            let c80: T = <T as ::mpc_runtime::Scalar>::constant(0.96) * c75;
-            let c81: T = c69 + c80;
-            let c86: T = c19 + c75;
-            let c88: T = self.obs[2usize][0usize];
-            let c89: T = self.obs[2usize][1usize];
-            let c90: T = reference.track[2usize][0usize];
-            let c91: T = reference.track[2usize][1usize];
-            let c99: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.09031);
-            let c100: T = c88 - c99;
-            let c101: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.003820000000000001);
-            let c102: T = c100 - c101;
-            let c103: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.095);
-            let c104: T = c102 - c103;
-            let c105: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.0020000000000000005);
-            let c106: T = c104 - c105;
-            let c107: T = c4 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-            let c108: T = c106 - c107;
-            let c109: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.00573);
-            let c110: T = c89 - c109;
-            let c111: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.09222);
-            let c112: T = c110 - c111;
-            let c113: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.003);
-            let c114: T = c112 - c113;
-            let c115: T = c3 * <T as ::mpc_runtime::Scalar>::constant(0.096);
-            let c116: T = c114 - c115;
-            let c117: T = c5 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-            let c118: T = c116 - c117;
-            let c119: T = c108 - c90;
-            let c121: T = c119 * <T as ::mpc_runtime::Scalar>::constant(0.9031);
-            let c122: T = c77 + c121;
-            let c126: T = c119
+            let c23: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.42000000000000004);
+            let c24: T = c18 + c23;
+            let c25: T = c2 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
+            let c26: T = c24 + c25;
+            let c27: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.42000000000000004);
+            let c28: T = c21 + c27;
+            let c29: T = c3 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
+            let c30: T = c28 + c29;
+            let c31: T = c0 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
+            let c32: T = c15 + c31;
+            let c33: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.42000000000000004);
+            let c34: T = c32 + c33;
+            let c35: T = c4 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
+            let c36: T = c34 + c35;
+            let c37: T = c1 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
+            let c38: T = c19 + c37;
+            let c39: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.42000000000000004);
+            let c40: T = c38 + c39;
+            let c41: T = c5 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
+            let c42: T = c40 + c41;
+            let c43: T = c15 + c25;
+            let c44: T = c4
+                * <T as ::mpc_runtime::Scalar>::constant(0.42000000000000004);
+            let c45: T = c43 + c44;
+            let c46: T = c6 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
+            let c47: T = c45 + c46;
+            let c48: T = c19 + c29;
+            let c49: T = c5
+                * <T as ::mpc_runtime::Scalar>::constant(0.42000000000000004);
+            let c50: T = c48 + c49;
+            let c51: T = c7 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
+            let c52: T = c50 + c51;
+            let c53: T = c15 + c35;
+            let c54: T = c6 * <T as ::mpc_runtime::Scalar>::constant(0.22);
+            let c55: T = c53 + c54;
+            let c56: T = c19 + c41;
+            let c57: T = c7 * <T as ::mpc_runtime::Scalar>::constant(0.22);
+            let c58: T = c56 + c57;
+            let c65: T = self.obs[0usize][0usize];
+            let c66: T = self.obs[0usize][1usize];
+            let c67: T = reference.track[0usize][0usize];
+            let c68: T = reference.track[0usize][1usize];
+            let c73: T = c65 - c67;
+            let c75: T = c26 + c73;
+            let c77: T = c66 - c68;
+            let c78: T = c30 + c77;
+            let c79: T = self.obs[1usize][0usize];
+            let c80: T = self.obs[1usize][1usize];
+            let c81: T = reference.track[1usize][0usize];
+            let c82: T = reference.track[1usize][1usize];
+            let c99: T = c79 - c81;
+            let c100: T = <T as ::mpc_runtime::Scalar>::constant(0.95) * c99;
+            let c101: T = c75 + c100;
+            let c104: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
+                * c99;
+            let c105: T = c78 + c104;
+            let c109: T = c36 + c99;
+            let c111: T = c80 - c82;
+            let c112: T = <T as ::mpc_runtime::Scalar>::constant(0.03) * c111;
+            let c113: T = c101 + c112;
+            let c116: T = <T as ::mpc_runtime::Scalar>::constant(0.96) * c111;
+            let c117: T = c105 + c116;
+            let c122: T = c42 + c111;
+            let c124: T = self.obs[2usize][0usize];
+            let c125: T = self.obs[2usize][1usize];
+            let c126: T = reference.track[2usize][0usize];
+            let c127: T = reference.track[2usize][1usize];
+            let c155: T = c124 - c126;
+            let c157: T = c155 * <T as ::mpc_runtime::Scalar>::constant(0.9031);
+            let c158: T = c113 + c157;
+            let c162: T = c155
                 * <T as ::mpc_runtime::Scalar>::constant(0.03820000000000001);
-            let c127: T = c81 + c126;
-            let c132: T = <T as ::mpc_runtime::Scalar>::constant(0.95) * c119;
-            let c133: T = c73 + c132;
-            let c138: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                * c119;
-            let c139: T = c86 + c138;
-            let c144: T = c15 + c119;
-            let c145: T = c118 - c91;
-            let c147: T = c145 * <T as ::mpc_runtime::Scalar>::constant(0.0573);
-            let c148: T = c122 + c147;
-            let c152: T = c145
+            let c163: T = c117 + c162;
+            let c168: T = <T as ::mpc_runtime::Scalar>::constant(0.95) * c155;
+            let c169: T = c109 + c168;
+            let c174: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
+                * c155;
+            let c175: T = c122 + c174;
+            let c180: T = c47 + c155;
+            let c181: T = c125 - c127;
+            let c183: T = c181 * <T as ::mpc_runtime::Scalar>::constant(0.0573);
+            let c184: T = c158 + c183;
+            let c188: T = c181
                 * <T as ::mpc_runtime::Scalar>::constant(0.9221999999999999);
-            let c153: T = c127 + c152;
-            let c158: T = <T as ::mpc_runtime::Scalar>::constant(0.03) * c145;
-            let c159: T = c133 + c158;
-            let c164: T = <T as ::mpc_runtime::Scalar>::constant(0.96) * c145;
-            let c165: T = c139 + c164;
-            let c170: T = c19 + c145;
-            let c171: T = self.obs[3usize][0usize];
-            let c172: T = self.obs[3usize][1usize];
-            let c173: T = reference.track[3usize][0usize];
-            let c174: T = reference.track[3usize][1usize];
-            let c182: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.0859091);
-            let c183: T = c171 - c182;
-            let c184: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.0054734000000000015);
-            let c185: T = c183 - c184;
-            let c186: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.09031);
-            let c187: T = c185 - c186;
-            let c188: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.003820000000000001);
-            let c189: T = c187 - c188;
-            let c190: T = c4 * <T as ::mpc_runtime::Scalar>::constant(0.095);
-            let c191: T = c189 - c190;
-            let c192: T = c5
-                * <T as ::mpc_runtime::Scalar>::constant(0.0020000000000000005);
-            let c193: T = c191 - c192;
-            let c194: T = c6 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-            let c195: T = c193 - c194;
-            let c196: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.0082101);
-            let c197: T = c172 - c196;
-            let c198: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.0886458);
-            let c199: T = c197 - c198;
-            let c200: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.00573);
-            let c201: T = c199 - c200;
-            let c202: T = c3 * <T as ::mpc_runtime::Scalar>::constant(0.09222);
-            let c203: T = c201 - c202;
-            let c204: T = c4 * <T as ::mpc_runtime::Scalar>::constant(0.003);
-            let c205: T = c203 - c204;
-            let c206: T = c5 * <T as ::mpc_runtime::Scalar>::constant(0.096);
-            let c207: T = c205 - c206;
-            let c208: T = c7 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-            let c209: T = c207 - c208;
-            let c210: T = c195 - c173;
-            let c212: T = c210 * <T as ::mpc_runtime::Scalar>::constant(0.859091);
-            let c213: T = c148 + c212;
-            let c217: T = c210
+            let c189: T = c163 + c188;
+            let c194: T = <T as ::mpc_runtime::Scalar>::constant(0.03) * c181;
+            let c195: T = c169 + c194;
+            let c200: T = <T as ::mpc_runtime::Scalar>::constant(0.96) * c181;
+            let c201: T = c175 + c200;
+            let c206: T = c52 + c181;
+            let c207: T = self.obs[3usize][0usize];
+            let c208: T = self.obs[3usize][1usize];
+            let c209: T = reference.track[3usize][0usize];
+            let c210: T = reference.track[3usize][1usize];
+            let c246: T = c207 - c209;
+            let c248: T = c246 * <T as ::mpc_runtime::Scalar>::constant(0.859091);
+            let c249: T = c184 + c248;
+            let c253: T = c246
                 * <T as ::mpc_runtime::Scalar>::constant(0.05473400000000002);
-            let c218: T = c153 + c217;
-            let c223: T = <T as ::mpc_runtime::Scalar>::constant(0.9031) * c210;
-            let c224: T = c159 + c223;
-            let c229: T = <T as ::mpc_runtime::Scalar>::constant(0.03820000000000001)
-                * c210;
-            let c230: T = c165 + c229;
-            let c235: T = <T as ::mpc_runtime::Scalar>::constant(0.95) * c210;
-            let c236: T = c144 + c235;
-            let c241: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                * c210;
-            let c242: T = c170 + c241;
-            let c247: T = c15 + c210;
-            let c249: T = c209 - c174;
-            let c251: T = c249 * <T as ::mpc_runtime::Scalar>::constant(0.082101);
-            let c252: T = c213 + c251;
-            let c256: T = c249 * <T as ::mpc_runtime::Scalar>::constant(0.886458);
-            let c257: T = c218 + c256;
-            let c262: T = <T as ::mpc_runtime::Scalar>::constant(0.0573) * c249;
-            let c263: T = c224 + c262;
-            let c268: T = <T as ::mpc_runtime::Scalar>::constant(0.9221999999999999)
-                * c249;
-            let c269: T = c230 + c268;
-            let c274: T = <T as ::mpc_runtime::Scalar>::constant(0.03) * c249;
-            let c275: T = c236 + c274;
-            let c280: T = <T as ::mpc_runtime::Scalar>::constant(0.96) * c249;
-            let c281: T = c242 + c280;
-            let c286: T = c19 + c249;
-            let c287: T = self.obs[4usize][0usize];
-            let c288: T = self.obs[4usize][1usize];
-            let c289: T = reference.track[4usize][0usize];
-            let c290: T = reference.track[4usize][1usize];
-            let c300: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.081777847);
-            let c301: T = c287 - c300;
-            let c302: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.006972646000000002);
-            let c303: T = c301 - c302;
-            let c304: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.0859091);
-            let c305: T = c303 - c304;
-            let c306: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.0054734000000000015);
-            let c307: T = c305 - c306;
-            let c308: T = c4 * <T as ::mpc_runtime::Scalar>::constant(0.09031);
-            let c309: T = c307 - c308;
-            let c310: T = c5
-                * <T as ::mpc_runtime::Scalar>::constant(0.003820000000000001);
-            let c311: T = c309 - c310;
-            let c312: T = c6 * <T as ::mpc_runtime::Scalar>::constant(0.195);
-            let c313: T = c311 - c312;
-            let c314: T = c7
-                * <T as ::mpc_runtime::Scalar>::constant(0.0020000000000000005);
-            let c315: T = c313 - c314;
-            let c316: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.010458968999999999);
-            let c317: T = c288 - c316;
-            let c318: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.08526417);
-            let c319: T = c317 - c318;
-            let c320: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.0082101);
-            let c321: T = c319 - c320;
-            let c322: T = c3 * <T as ::mpc_runtime::Scalar>::constant(0.0886458);
-            let c323: T = c321 - c322;
-            let c324: T = c4 * <T as ::mpc_runtime::Scalar>::constant(0.00573);
-            let c325: T = c323 - c324;
-            let c326: T = c5 * <T as ::mpc_runtime::Scalar>::constant(0.09222);
-            let c327: T = c325 - c326;
-            let c328: T = c6 * <T as ::mpc_runtime::Scalar>::constant(0.003);
-            let c329: T = c327 - c328;
-            let c330: T = c7 * <T as ::mpc_runtime::Scalar>::constant(0.196);
-            let c331: T = c329 - c330;
-            let c332: T = c315 - c289;
-            let c334: T = c332 * <T as ::mpc_runtime::Scalar>::constant(0.81777847);
-            let c335: T = c252 + c334;
-            let c339: T = c332
+            let c254: T = c189 + c253;
+            let c259: T = <T as ::mpc_runtime::Scalar>::constant(0.9031) * c246;
+            let c260: T = c195 + c259;
+            let c265: T = <T as ::mpc_runtime::Scalar>::constant(0.03820000000000001)
+                * c246;
+            let c266: T = c201 + c265;
+            let c271: T = <T as ::mpc_runtime::Scalar>::constant(0.95) * c246;
+            let c272: T = c180 + c271;
+            let c277: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
+                * c246;
+            let c278: T = c206 + c277;
+            let c283: T = c55 + c246;
+            let c285: T = c208 - c210;
+            let c287: T = c285 * <T as ::mpc_runtime::Scalar>::constant(0.082101);
+            let c288: T = c249 + c287;
+            let c292: T = c285 * <T as ::mpc_runtime::Scalar>::constant(0.886458);
+            let c293: T = c254 + c292;
+            let c298: T = <T as ::mpc_runtime::Scalar>::constant(0.0573) * c285;
+            let c299: T = c260 + c298;
+            let c304: T = <T as ::mpc_runtime::Scalar>::constant(0.9221999999999999)
+                * c285;
+            let c305: T = c266 + c304;
+            let c310: T = <T as ::mpc_runtime::Scalar>::constant(0.03) * c285;
+            let c311: T = c272 + c310;
+            let c316: T = <T as ::mpc_runtime::Scalar>::constant(0.96) * c285;
+            let c317: T = c278 + c316;
+            let c322: T = c58 + c285;
+            let c323: T = self.obs[4usize][0usize];
+            let c324: T = self.obs[4usize][1usize];
+            let c325: T = reference.track[4usize][0usize];
+            let c326: T = reference.track[4usize][1usize];
+            let c368: T = c323 - c325;
+            let c370: T = c368 * <T as ::mpc_runtime::Scalar>::constant(0.81777847);
+            let c371: T = c288 + c370;
+            let c375: T = c368
                 * <T as ::mpc_runtime::Scalar>::constant(0.06972646000000002);
-            let c340: T = c257 + c339;
-            let c345: T = <T as ::mpc_runtime::Scalar>::constant(0.859091) * c332;
-            let c346: T = c263 + c345;
-            let c351: T = <T as ::mpc_runtime::Scalar>::constant(0.05473400000000002)
-                * c332;
-            let c352: T = c269 + c351;
-            let c357: T = <T as ::mpc_runtime::Scalar>::constant(0.9031) * c332;
-            let c358: T = c275 + c357;
-            let c363: T = <T as ::mpc_runtime::Scalar>::constant(0.03820000000000001)
-                * c332;
-            let c364: T = c281 + c363;
-            let c370: T = c332
+            let c376: T = c293 + c375;
+            let c381: T = <T as ::mpc_runtime::Scalar>::constant(0.859091) * c368;
+            let c382: T = c299 + c381;
+            let c387: T = <T as ::mpc_runtime::Scalar>::constant(0.05473400000000002)
+                * c368;
+            let c388: T = c305 + c387;
+            let c393: T = <T as ::mpc_runtime::Scalar>::constant(0.9031) * c368;
+            let c394: T = c311 + c393;
+            let c399: T = <T as ::mpc_runtime::Scalar>::constant(0.03820000000000001)
+                * c368;
+            let c400: T = c317 + c399;
+            let c406: T = c368
                 * <T as ::mpc_runtime::Scalar>::constant(1.9500000000000002);
-            let c371: T = c247 + c370;
-            let c386: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                * c332;
-            let c387: T = c286 + c386;
-            let c394: T = c331 - c290;
-            let c396: T = c394
+            let c407: T = c283 + c406;
+            let c422: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
+                * c368;
+            let c423: T = c322 + c422;
+            let c430: T = c324 - c326;
+            let c432: T = c430
                 * <T as ::mpc_runtime::Scalar>::constant(0.10458968999999999);
-            let c397: T = c335 + c396;
-            let c401: T = c394 * <T as ::mpc_runtime::Scalar>::constant(0.8526417);
-            let c402: T = c340 + c401;
-            let c407: T = <T as ::mpc_runtime::Scalar>::constant(0.082101) * c394;
-            let c408: T = c346 + c407;
-            let c413: T = <T as ::mpc_runtime::Scalar>::constant(0.886458) * c394;
-            let c414: T = c352 + c413;
-            let c419: T = <T as ::mpc_runtime::Scalar>::constant(0.0573) * c394;
-            let c420: T = c358 + c419;
-            let c425: T = <T as ::mpc_runtime::Scalar>::constant(0.9221999999999999)
-                * c394;
-            let c426: T = c364 + c425;
-            let c431: T = <T as ::mpc_runtime::Scalar>::constant(0.03) * c394;
-            let c432: T = c371 + c431;
-            let c443: T = c394 * <T as ::mpc_runtime::Scalar>::constant(1.96);
-            let c444: T = c387 + c443;
-            let c461: T = self.obs[5usize][0usize];
-            let c462: T = self.obs[5usize][1usize];
-            let c463: T = reference.track[5usize][0usize];
-            let c464: T = reference.track[5usize][1usize];
-            let c487: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.07789813403);
-            let c488: T = c461 - c487;
-            let c489: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.0083292971);
-            let c490: T = c488 - c489;
-            let c491: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.081777847);
-            let c492: T = c490 - c491;
-            let c493: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.006972646000000002);
-            let c494: T = c492 - c493;
-            let c495: T = c4 * <T as ::mpc_runtime::Scalar>::constant(0.0859091);
-            let c496: T = c494 - c495;
-            let c497: T = c5
-                * <T as ::mpc_runtime::Scalar>::constant(0.0054734000000000015);
-            let c498: T = c496 - c497;
-            let c499: T = c6 * <T as ::mpc_runtime::Scalar>::constant(0.28531);
-            let c500: T = c498 - c499;
-            let c501: T = c7
-                * <T as ::mpc_runtime::Scalar>::constant(0.005820000000000001);
-            let c502: T = c500 - c501;
-            let c503: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.012493945649999998);
-            let c504: T = c462 - c503;
-            let c505: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.08206278258);
-            let c506: T = c504 - c505;
-            let c507: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.010458968999999999);
-            let c508: T = c506 - c507;
-            let c509: T = c3 * <T as ::mpc_runtime::Scalar>::constant(0.08526417);
-            let c510: T = c508 - c509;
-            let c511: T = c4 * <T as ::mpc_runtime::Scalar>::constant(0.0082101);
-            let c512: T = c510 - c511;
-            let c513: T = c5 * <T as ::mpc_runtime::Scalar>::constant(0.0886458);
-            let c514: T = c512 - c513;
-            let c515: T = c6 * <T as ::mpc_runtime::Scalar>::constant(0.00873);
-            let c516: T = c514 - c515;
-            let c517: T = c7
-                * <T as ::mpc_runtime::Scalar>::constant(0.28822000000000003);
-            let c518: T = c516 - c517;
-            let c519: T = c502 - c463;
-            let c521: T = c519 * <T as ::mpc_runtime::Scalar>::constant(0.7789813403);
-            let c522: T = c397 + c521;
-            let c526: T = c519
+            let c433: T = c371 + c432;
+            let c437: T = c430 * <T as ::mpc_runtime::Scalar>::constant(0.8526417);
+            let c438: T = c376 + c437;
+            let c443: T = <T as ::mpc_runtime::Scalar>::constant(0.082101) * c430;
+            let c444: T = c382 + c443;
+            let c449: T = <T as ::mpc_runtime::Scalar>::constant(0.886458) * c430;
+            let c450: T = c388 + c449;
+            let c455: T = <T as ::mpc_runtime::Scalar>::constant(0.0573) * c430;
+            let c456: T = c394 + c455;
+            let c461: T = <T as ::mpc_runtime::Scalar>::constant(0.9221999999999999)
+                * c430;
+            let c462: T = c400 + c461;
+            let c467: T = <T as ::mpc_runtime::Scalar>::constant(0.03) * c430;
+            let c468: T = c407 + c467;
+            let c479: T = c430 * <T as ::mpc_runtime::Scalar>::constant(1.96);
+            let c480: T = c423 + c479;
+            let c497: T = self.obs[5usize][0usize];
+            let c498: T = self.obs[5usize][1usize];
+            let c499: T = reference.track[5usize][0usize];
+            let c500: T = reference.track[5usize][1usize];
+            let c555: T = c497 - c499;
+            let c557: T = c555 * <T as ::mpc_runtime::Scalar>::constant(0.7789813403);
+            let c558: T = c433 + c557;
+            let c562: T = c555
                 * <T as ::mpc_runtime::Scalar>::constant(0.08329297100000001);
-            let c527: T = c402 + c526;
-            let c532: T = <T as ::mpc_runtime::Scalar>::constant(0.81777847) * c519;
-            let c533: T = c408 + c532;
-            let c538: T = <T as ::mpc_runtime::Scalar>::constant(0.06972646000000002)
-                * c519;
-            let c539: T = c414 + c538;
-            let c544: T = <T as ::mpc_runtime::Scalar>::constant(0.859091) * c519;
-            let c545: T = c420 + c544;
-            let c550: T = <T as ::mpc_runtime::Scalar>::constant(0.05473400000000002)
-                * c519;
-            let c551: T = c426 + c550;
-            let c557: T = c519 * <T as ::mpc_runtime::Scalar>::constant(2.8531);
-            let c558: T = c432 + c557;
-            let c574: T = c519
+            let c563: T = c438 + c562;
+            let c568: T = <T as ::mpc_runtime::Scalar>::constant(0.81777847) * c555;
+            let c569: T = c444 + c568;
+            let c574: T = <T as ::mpc_runtime::Scalar>::constant(0.06972646000000002)
+                * c555;
+            let c575: T = c450 + c574;
+            let c580: T = <T as ::mpc_runtime::Scalar>::constant(0.859091) * c555;
+            let c581: T = c456 + c580;
+            let c586: T = <T as ::mpc_runtime::Scalar>::constant(0.05473400000000002)
+                * c555;
+            let c587: T = c462 + c586;
+            let c593: T = c555 * <T as ::mpc_runtime::Scalar>::constant(2.8531);
+            let c594: T = c468 + c593;
+            let c610: T = c555
                 * <T as ::mpc_runtime::Scalar>::constant(0.058200000000000016);
-            let c575: T = c444 + c574;
-            let c592: T = c518 - c464;
-            let c594: T = c592
+            let c611: T = c480 + c610;
+            let c628: T = c498 - c500;
+            let c630: T = c628
                 * <T as ::mpc_runtime::Scalar>::constant(0.12493945649999998);
-            let c595: T = c522 + c594;
-            let c599: T = c592
-                * <T as ::mpc_runtime::Scalar>::constant(0.8206278257999999);
-            let c600: T = c527 + c599;
-            let c605: T = <T as ::mpc_runtime::Scalar>::constant(0.10458968999999999)
-                * c592;
-            let c606: T = c533 + c605;
-            let c611: T = <T as ::mpc_runtime::Scalar>::constant(0.8526417) * c592;
-            let c612: T = c539 + c611;
-            let c617: T = <T as ::mpc_runtime::Scalar>::constant(0.082101) * c592;
-            let c618: T = c545 + c617;
-            let c623: T = <T as ::mpc_runtime::Scalar>::constant(0.886458) * c592;
-            let c624: T = c551 + c623;
-            let c630: T = c592 * <T as ::mpc_runtime::Scalar>::constant(0.0873);
             let c631: T = c558 + c630;
-            let c647: T = c592 * <T as ::mpc_runtime::Scalar>::constant(2.8822);
+            let c635: T = c628
+                * <T as ::mpc_runtime::Scalar>::constant(0.8206278257999999);
+            let c636: T = c563 + c635;
+            let c641: T = <T as ::mpc_runtime::Scalar>::constant(0.10458968999999999)
+                * c628;
+            let c642: T = c569 + c641;
+            let c647: T = <T as ::mpc_runtime::Scalar>::constant(0.8526417) * c628;
             let c648: T = c575 + c647;
-            let c665: T = self.obs[6usize][0usize];
-            let c666: T = self.obs[6usize][1usize];
-            let c667: T = reference.track[6usize][0usize];
-            let c668: T = reference.track[6usize][1usize];
-            let c693: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.0742531062415);
-            let c694: T = c665 - c693;
-            let c695: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.009554087896600002);
-            let c696: T = c694 - c695;
-            let c697: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.07789813403);
-            let c698: T = c696 - c697;
-            let c699: T = c3 * <T as ::mpc_runtime::Scalar>::constant(0.0083292971);
-            let c700: T = c698 - c699;
-            let c701: T = c4 * <T as ::mpc_runtime::Scalar>::constant(0.081777847);
-            let c702: T = c700 - c701;
-            let c703: T = c5
-                * <T as ::mpc_runtime::Scalar>::constant(0.006972646000000002);
-            let c704: T = c702 - c703;
-            let c705: T = c6 * <T as ::mpc_runtime::Scalar>::constant(0.3712191);
-            let c706: T = c704 - c705;
-            let c707: T = c7
-                * <T as ::mpc_runtime::Scalar>::constant(0.011293400000000002);
-            let c708: T = c706 - c707;
-            let c709: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.014331131844899996);
-            let c710: T = c666 - c709;
-            let c711: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.07903015018979999);
-            let c712: T = c710 - c711;
-            let c713: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.012493945649999998);
-            let c714: T = c712 - c713;
-            let c715: T = c3 * <T as ::mpc_runtime::Scalar>::constant(0.08206278258);
-            let c716: T = c714 - c715;
-            let c717: T = c4
-                * <T as ::mpc_runtime::Scalar>::constant(0.010458968999999999);
-            let c718: T = c716 - c717;
-            let c719: T = c5 * <T as ::mpc_runtime::Scalar>::constant(0.08526417);
-            let c720: T = c718 - c719;
-            let c721: T = c6 * <T as ::mpc_runtime::Scalar>::constant(0.0169401);
-            let c722: T = c720 - c721;
-            let c723: T = c7
-                * <T as ::mpc_runtime::Scalar>::constant(0.37686580000000003);
-            let c724: T = c722 - c723;
-            let c725: T = c708 - c667;
-            let c727: T = c725 * <T as ::mpc_runtime::Scalar>::constant(0.742531062415);
-            let c728: T = c595 + c727;
-            let c732: T = c725
-                * <T as ::mpc_runtime::Scalar>::constant(0.09554087896600003);
-            let c733: T = c600 + c732;
-            let c738: T = <T as ::mpc_runtime::Scalar>::constant(0.7789813403) * c725;
-            let c739: T = c606 + c738;
-            let c744: T = <T as ::mpc_runtime::Scalar>::constant(0.08329297100000001)
-                * c725;
-            let c745: T = c612 + c744;
-            let c750: T = <T as ::mpc_runtime::Scalar>::constant(0.81777847) * c725;
-            let c751: T = c618 + c750;
-            let c756: T = <T as ::mpc_runtime::Scalar>::constant(0.06972646000000002)
-                * c725;
-            let c757: T = c624 + c756;
-            let c763: T = c725
-                * <T as ::mpc_runtime::Scalar>::constant(3.7121910000000002);
+            let c653: T = <T as ::mpc_runtime::Scalar>::constant(0.082101) * c628;
+            let c654: T = c581 + c653;
+            let c659: T = <T as ::mpc_runtime::Scalar>::constant(0.886458) * c628;
+            let c660: T = c587 + c659;
+            let c666: T = c628 * <T as ::mpc_runtime::Scalar>::constant(0.0873);
+            let c667: T = c594 + c666;
+            let c683: T = c628 * <T as ::mpc_runtime::Scalar>::constant(2.8822);
+            let c684: T = c611 + c683;
+            let c701: T = self.obs[6usize][0usize];
+            let c702: T = self.obs[6usize][1usize];
+            let c703: T = reference.track[6usize][0usize];
+            let c704: T = reference.track[6usize][1usize];
+            let c761: T = c701 - c703;
+            let c763: T = c761 * <T as ::mpc_runtime::Scalar>::constant(0.742531062415);
             let c764: T = c631 + c763;
-            let c780: T = c725
-                * <T as ::mpc_runtime::Scalar>::constant(0.11293400000000002);
+            let c768: T = c761
+                * <T as ::mpc_runtime::Scalar>::constant(0.09554087896600003);
+            let c769: T = c636 + c768;
+            let c774: T = <T as ::mpc_runtime::Scalar>::constant(0.7789813403) * c761;
+            let c775: T = c642 + c774;
+            let c780: T = <T as ::mpc_runtime::Scalar>::constant(0.08329297100000001)
+                * c761;
             let c781: T = c648 + c780;
-            let c798: T = c724 - c668;
-            let c800: T = c798
+            let c786: T = <T as ::mpc_runtime::Scalar>::constant(0.81777847) * c761;
+            let c787: T = c654 + c786;
+            let c792: T = <T as ::mpc_runtime::Scalar>::constant(0.06972646000000002)
+                * c761;
+            let c793: T = c660 + c792;
+            let c799: T = c761
+                * <T as ::mpc_runtime::Scalar>::constant(3.7121910000000002);
+            let c800: T = c667 + c799;
+            let c816: T = c761
+                * <T as ::mpc_runtime::Scalar>::constant(0.11293400000000002);
+            let c817: T = c684 + c816;
+            let c834: T = c702 - c704;
+            let c836: T = c834
                 * <T as ::mpc_runtime::Scalar>::constant(0.14331131844899997);
-            let c801: T = c728 + c800;
-            let c805: T = c798
-                * <T as ::mpc_runtime::Scalar>::constant(0.7903015018979999);
-            let c806: T = c733 + c805;
-            let c811: T = <T as ::mpc_runtime::Scalar>::constant(0.12493945649999998)
-                * c798;
-            let c812: T = c739 + c811;
-            let c817: T = <T as ::mpc_runtime::Scalar>::constant(0.8206278257999999)
-                * c798;
-            let c818: T = c745 + c817;
-            let c823: T = <T as ::mpc_runtime::Scalar>::constant(0.10458968999999999)
-                * c798;
-            let c824: T = c751 + c823;
-            let c829: T = <T as ::mpc_runtime::Scalar>::constant(0.8526417) * c798;
-            let c830: T = c757 + c829;
-            let c836: T = c798 * <T as ::mpc_runtime::Scalar>::constant(0.169401);
             let c837: T = c764 + c836;
-            let c853: T = c798
-                * <T as ::mpc_runtime::Scalar>::constant(3.7686580000000003);
+            let c841: T = c834
+                * <T as ::mpc_runtime::Scalar>::constant(0.7903015018979999);
+            let c842: T = c769 + c841;
+            let c847: T = <T as ::mpc_runtime::Scalar>::constant(0.12493945649999998)
+                * c834;
+            let c848: T = c775 + c847;
+            let c853: T = <T as ::mpc_runtime::Scalar>::constant(0.8206278257999999)
+                * c834;
             let c854: T = c781 + c853;
-            let c871: T = self.obs[7usize][0usize];
-            let c872: T = self.obs[7usize][1usize];
-            let c873: T = reference.track[7usize][0usize];
-            let c874: T = reference.track[7usize][1usize];
-            let c901: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.070827073566323);
-            let c902: T = c871 - c901;
-            let c903: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.010656986505566);
-            let c904: T = c902 - c903;
-            let c905: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.0742531062415);
-            let c906: T = c904 - c905;
-            let c907: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.009554087896600002);
-            let c908: T = c906 - c907;
-            let c909: T = c4 * <T as ::mpc_runtime::Scalar>::constant(0.07789813403);
-            let c910: T = c908 - c909;
-            let c911: T = c5 * <T as ::mpc_runtime::Scalar>::constant(0.0083292971);
-            let c912: T = c910 - c911;
-            let c913: T = c6
-                * <T as ::mpc_runtime::Scalar>::constant(0.45299694700000004);
-            let c914: T = c912 - c913;
-            let c915: T = c7
-                * <T as ::mpc_runtime::Scalar>::constant(0.018266046000000005);
-            let c916: T = c914 - c915;
-            let c917: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.015985479758348995);
-            let c918: T = c872 - c917;
-            let c919: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.076155566819106);
-            let c920: T = c918 - c919;
-            let c921: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.014331131844899996);
-            let c922: T = c920 - c921;
-            let c923: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.07903015018979999);
-            let c924: T = c922 - c923;
-            let c925: T = c4
-                * <T as ::mpc_runtime::Scalar>::constant(0.012493945649999998);
-            let c926: T = c924 - c925;
-            let c927: T = c5 * <T as ::mpc_runtime::Scalar>::constant(0.08206278258);
-            let c928: T = c926 - c927;
-            let c929: T = c6
-                * <T as ::mpc_runtime::Scalar>::constant(0.027399068999999998);
-            let c930: T = c928 - c929;
-            let c931: T = c7 * <T as ::mpc_runtime::Scalar>::constant(0.46212997);
-            let c932: T = c930 - c931;
-            let c933: T = c916 - c873;
-            let c935: T = c933
+            let c859: T = <T as ::mpc_runtime::Scalar>::constant(0.10458968999999999)
+                * c834;
+            let c860: T = c787 + c859;
+            let c865: T = <T as ::mpc_runtime::Scalar>::constant(0.8526417) * c834;
+            let c866: T = c793 + c865;
+            let c872: T = c834 * <T as ::mpc_runtime::Scalar>::constant(0.169401);
+            let c873: T = c800 + c872;
+            let c889: T = c834
+                * <T as ::mpc_runtime::Scalar>::constant(3.7686580000000003);
+            let c890: T = c817 + c889;
+            let c907: T = self.obs[7usize][0usize];
+            let c908: T = self.obs[7usize][1usize];
+            let c909: T = reference.track[7usize][0usize];
+            let c910: T = reference.track[7usize][1usize];
+            let c969: T = c907 - c909;
+            let c971: T = c969
                 * <T as ::mpc_runtime::Scalar>::constant(0.7082707356632301);
-            let c936: T = c801 + c935;
-            let c940: T = c933
-                * <T as ::mpc_runtime::Scalar>::constant(0.10656986505566);
-            let c941: T = c806 + c940;
-            let c946: T = <T as ::mpc_runtime::Scalar>::constant(0.742531062415) * c933;
-            let c947: T = c812 + c946;
-            let c952: T = <T as ::mpc_runtime::Scalar>::constant(0.09554087896600003)
-                * c933;
-            let c953: T = c818 + c952;
-            let c958: T = <T as ::mpc_runtime::Scalar>::constant(0.7789813403) * c933;
-            let c959: T = c824 + c958;
-            let c964: T = <T as ::mpc_runtime::Scalar>::constant(0.08329297100000001)
-                * c933;
-            let c965: T = c830 + c964;
-            let c971: T = c933 * <T as ::mpc_runtime::Scalar>::constant(4.52996947);
             let c972: T = c837 + c971;
-            let c988: T = c933
-                * <T as ::mpc_runtime::Scalar>::constant(0.18266046000000005);
+            let c976: T = c969
+                * <T as ::mpc_runtime::Scalar>::constant(0.10656986505566);
+            let c977: T = c842 + c976;
+            let c982: T = <T as ::mpc_runtime::Scalar>::constant(0.742531062415) * c969;
+            let c983: T = c848 + c982;
+            let c988: T = <T as ::mpc_runtime::Scalar>::constant(0.09554087896600003)
+                * c969;
             let c989: T = c854 + c988;
-            let c1006: T = c932 - c874;
-            let c1008: T = c1006
+            let c994: T = <T as ::mpc_runtime::Scalar>::constant(0.7789813403) * c969;
+            let c995: T = c860 + c994;
+            let c1000: T = <T as ::mpc_runtime::Scalar>::constant(0.08329297100000001)
+                * c969;
+            let c1001: T = c866 + c1000;
+            let c1007: T = c969 * <T as ::mpc_runtime::Scalar>::constant(4.52996947);
+            let c1008: T = c873 + c1007;
+            let c1024: T = c969
+                * <T as ::mpc_runtime::Scalar>::constant(0.18266046000000005);
+            let c1025: T = c890 + c1024;
+            let c1042: T = c908 - c910;
+            let c1044: T = c1042
                 * <T as ::mpc_runtime::Scalar>::constant(0.15985479758348994);
-            let c1009: T = c936 + c1008;
-            let c1013: T = c1006
-                * <T as ::mpc_runtime::Scalar>::constant(0.76155566819106);
-            let c1014: T = c941 + c1013;
-            let c1019: T = <T as ::mpc_runtime::Scalar>::constant(0.14331131844899997)
-                * c1006;
-            let c1020: T = c947 + c1019;
-            let c1025: T = <T as ::mpc_runtime::Scalar>::constant(0.7903015018979999)
-                * c1006;
-            let c1026: T = c953 + c1025;
-            let c1031: T = <T as ::mpc_runtime::Scalar>::constant(0.12493945649999998)
-                * c1006;
-            let c1032: T = c959 + c1031;
-            let c1037: T = <T as ::mpc_runtime::Scalar>::constant(0.8206278257999999)
-                * c1006;
-            let c1038: T = c965 + c1037;
-            let c1044: T = c1006 * <T as ::mpc_runtime::Scalar>::constant(0.27399069);
             let c1045: T = c972 + c1044;
-            let c1061: T = c1006 * <T as ::mpc_runtime::Scalar>::constant(4.6212997);
+            let c1049: T = c1042
+                * <T as ::mpc_runtime::Scalar>::constant(0.76155566819106);
+            let c1050: T = c977 + c1049;
+            let c1055: T = <T as ::mpc_runtime::Scalar>::constant(0.14331131844899997)
+                * c1042;
+            let c1056: T = c983 + c1055;
+            let c1061: T = <T as ::mpc_runtime::Scalar>::constant(0.7903015018979999)
+                * c1042;
             let c1062: T = c989 + c1061;
-            let c1079: T = self.obs[8usize][0usize];
-            let c1080: T = self.obs[8usize][1usize];
-            let c1081: T = reference.track[8usize][0usize];
-            let c1082: T = reference.track[8usize][1usize];
-            let c1107: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.06760542948317384);
-            let c1108: T = c1079 - c1107;
-            let c1109: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.01164724851666982);
-            let c1110: T = c1108 - c1109;
-            let c1111: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.070827073566323);
-            let c1112: T = c1110 - c1111;
-            let c1113: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.010656986505566);
-            let c1114: T = c1112 - c1113;
-            let c1115: T = c4 * <T as ::mpc_runtime::Scalar>::constant(0.0742531062415);
-            let c1116: T = c1114 - c1115;
-            let c1117: T = c5
-                * <T as ::mpc_runtime::Scalar>::constant(0.009554087896600002);
-            let c1118: T = c1116 - c1117;
-            let c1119: T = c6 * <T as ::mpc_runtime::Scalar>::constant(0.53089508103);
-            let c1120: T = c1118 - c1119;
-            let c1121: T = c7
-                * <T as ::mpc_runtime::Scalar>::constant(0.026595343100000005);
-            let c1122: T = c1120 - c1121;
-            let c1123: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.017470872775004725);
-            let c1124: T = c1080 - c1123;
-            let c1125: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.07342905374150874);
-            let c1126: T = c1124 - c1125;
-            let c1127: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.015985479758348995);
-            let c1128: T = c1126 - c1127;
-            let c1129: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.076155566819106);
-            let c1130: T = c1128 - c1129;
-            let c1131: T = c4
-                * <T as ::mpc_runtime::Scalar>::constant(0.014331131844899996);
-            let c1132: T = c1130 - c1131;
-            let c1133: T = c5
-                * <T as ::mpc_runtime::Scalar>::constant(0.07903015018979999);
-            let c1134: T = c1132 - c1133;
-            let c1135: T = c6 * <T as ::mpc_runtime::Scalar>::constant(0.03989301465);
-            let c1136: T = c1134 - c1135;
-            let c1137: T = c7 * <T as ::mpc_runtime::Scalar>::constant(0.54419275258);
-            let c1138: T = c1136 - c1137;
-            let c1139: T = c1122 - c1081;
-            let c1141: T = c1139
+            let c1067: T = <T as ::mpc_runtime::Scalar>::constant(0.12493945649999998)
+                * c1042;
+            let c1068: T = c995 + c1067;
+            let c1073: T = <T as ::mpc_runtime::Scalar>::constant(0.8206278257999999)
+                * c1042;
+            let c1074: T = c1001 + c1073;
+            let c1080: T = c1042 * <T as ::mpc_runtime::Scalar>::constant(0.27399069);
+            let c1081: T = c1008 + c1080;
+            let c1097: T = c1042 * <T as ::mpc_runtime::Scalar>::constant(4.6212997);
+            let c1098: T = c1025 + c1097;
+            let c1115: T = self.obs[8usize][0usize];
+            let c1116: T = self.obs[8usize][1usize];
+            let c1117: T = reference.track[8usize][0usize];
+            let c1118: T = reference.track[8usize][1usize];
+            let c1175: T = c1115 - c1117;
+            let c1177: T = c1175
                 * <T as ::mpc_runtime::Scalar>::constant(0.6760542948317384);
-            let c1142: T = c1009 + c1141;
-            let c1146: T = c1139
-                * <T as ::mpc_runtime::Scalar>::constant(0.1164724851666982);
-            let c1147: T = c1014 + c1146;
-            let c1152: T = <T as ::mpc_runtime::Scalar>::constant(0.7082707356632301)
-                * c1139;
-            let c1153: T = c1020 + c1152;
-            let c1158: T = <T as ::mpc_runtime::Scalar>::constant(0.10656986505566)
-                * c1139;
-            let c1159: T = c1026 + c1158;
-            let c1164: T = <T as ::mpc_runtime::Scalar>::constant(0.742531062415)
-                * c1139;
-            let c1165: T = c1032 + c1164;
-            let c1170: T = <T as ::mpc_runtime::Scalar>::constant(0.09554087896600003)
-                * c1139;
-            let c1171: T = c1038 + c1170;
-            let c1177: T = c1139
-                * <T as ::mpc_runtime::Scalar>::constant(5.308950810300001);
             let c1178: T = c1045 + c1177;
-            let c1194: T = c1139
-                * <T as ::mpc_runtime::Scalar>::constant(0.2659534310000001);
+            let c1182: T = c1175
+                * <T as ::mpc_runtime::Scalar>::constant(0.1164724851666982);
+            let c1183: T = c1050 + c1182;
+            let c1188: T = <T as ::mpc_runtime::Scalar>::constant(0.7082707356632301)
+                * c1175;
+            let c1189: T = c1056 + c1188;
+            let c1194: T = <T as ::mpc_runtime::Scalar>::constant(0.10656986505566)
+                * c1175;
             let c1195: T = c1062 + c1194;
-            let c1212: T = c1138 - c1082;
-            let c1214: T = c1212
+            let c1200: T = <T as ::mpc_runtime::Scalar>::constant(0.742531062415)
+                * c1175;
+            let c1201: T = c1068 + c1200;
+            let c1206: T = <T as ::mpc_runtime::Scalar>::constant(0.09554087896600003)
+                * c1175;
+            let c1207: T = c1074 + c1206;
+            let c1213: T = c1175
+                * <T as ::mpc_runtime::Scalar>::constant(5.308950810300001);
+            let c1214: T = c1081 + c1213;
+            let c1230: T = c1175
+                * <T as ::mpc_runtime::Scalar>::constant(0.2659534310000001);
+            let c1231: T = c1098 + c1230;
+            let c1248: T = c1116 - c1118;
+            let c1250: T = c1248
                 * <T as ::mpc_runtime::Scalar>::constant(0.17470872775004725);
-            let c1215: T = c1142 + c1214;
-            let c1219: T = c1212
-                * <T as ::mpc_runtime::Scalar>::constant(0.7342905374150874);
-            let c1220: T = c1147 + c1219;
-            let c1225: T = <T as ::mpc_runtime::Scalar>::constant(0.15985479758348994)
-                * c1212;
-            let c1226: T = c1153 + c1225;
-            let c1231: T = <T as ::mpc_runtime::Scalar>::constant(0.76155566819106)
-                * c1212;
-            let c1232: T = c1159 + c1231;
-            let c1237: T = <T as ::mpc_runtime::Scalar>::constant(0.14331131844899997)
-                * c1212;
-            let c1238: T = c1165 + c1237;
-            let c1243: T = <T as ::mpc_runtime::Scalar>::constant(0.7903015018979999)
-                * c1212;
-            let c1244: T = c1171 + c1243;
-            let c1250: T = c1212 * <T as ::mpc_runtime::Scalar>::constant(0.3989301465);
             let c1251: T = c1178 + c1250;
-            let c1267: T = c1212 * <T as ::mpc_runtime::Scalar>::constant(5.4419275258);
+            let c1255: T = c1248
+                * <T as ::mpc_runtime::Scalar>::constant(0.7342905374150874);
+            let c1256: T = c1183 + c1255;
+            let c1261: T = <T as ::mpc_runtime::Scalar>::constant(0.15985479758348994)
+                * c1248;
+            let c1262: T = c1189 + c1261;
+            let c1267: T = <T as ::mpc_runtime::Scalar>::constant(0.76155566819106)
+                * c1248;
             let c1268: T = c1195 + c1267;
-            let c1285: T = self.obs[9usize][0usize];
-            let c1286: T = self.obs[9usize][1usize];
-            let c1287: T = reference.track[9usize][0usize];
-            let c1288: T = reference.track[9usize][1usize];
-            let c1314: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.06457457546451525);
-            let c1315: T = c1285 - c1314;
-            let c1316: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.012533467165666504);
-            let c1317: T = c1315 - c1316;
-            let c1318: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.06760542948317384);
-            let c1319: T = c1317 - c1318;
-            let c1320: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.01164724851666982);
-            let c1321: T = c1319 - c1320;
-            let c1322: T = c4
-                * <T as ::mpc_runtime::Scalar>::constant(0.070827073566323);
-            let c1323: T = c1321 - c1322;
-            let c1324: T = c5
-                * <T as ::mpc_runtime::Scalar>::constant(0.010656986505566);
-            let c1325: T = c1323 - c1324;
-            let c1326: T = c6 * <T as ::mpc_runtime::Scalar>::constant(0.6051481872715);
-            let c1327: T = c1325 - c1326;
-            let c1328: T = c7
-                * <T as ::mpc_runtime::Scalar>::constant(0.03614943099660001);
-            let c1329: T = c1327 - c1328;
-            let c1330: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.01880020074849975);
-            let c1331: T = c1286 - c1330;
-            let c1332: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.07084130904734849);
-            let c1333: T = c1331 - c1332;
-            let c1334: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.017470872775004725);
-            let c1335: T = c1333 - c1334;
-            let c1336: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.07342905374150874);
-            let c1337: T = c1335 - c1336;
-            let c1338: T = c4
-                * <T as ::mpc_runtime::Scalar>::constant(0.015985479758348995);
-            let c1339: T = c1337 - c1338;
-            let c1340: T = c5
-                * <T as ::mpc_runtime::Scalar>::constant(0.076155566819106);
-            let c1341: T = c1339 - c1340;
-            let c1342: T = c6
-                * <T as ::mpc_runtime::Scalar>::constant(0.054224146494900004);
-            let c1343: T = c1341 - c1342;
-            let c1344: T = c7 * <T as ::mpc_runtime::Scalar>::constant(0.6232229027698);
-            let c1345: T = c1343 - c1344;
-            let c1346: T = c1329 - c1287;
-            let c1348: T = c1346
+            let c1273: T = <T as ::mpc_runtime::Scalar>::constant(0.14331131844899997)
+                * c1248;
+            let c1274: T = c1201 + c1273;
+            let c1279: T = <T as ::mpc_runtime::Scalar>::constant(0.7903015018979999)
+                * c1248;
+            let c1280: T = c1207 + c1279;
+            let c1286: T = c1248 * <T as ::mpc_runtime::Scalar>::constant(0.3989301465);
+            let c1287: T = c1214 + c1286;
+            let c1303: T = c1248 * <T as ::mpc_runtime::Scalar>::constant(5.4419275258);
+            let c1304: T = c1231 + c1303;
+            let c1321: T = self.obs[9usize][0usize];
+            let c1322: T = self.obs[9usize][1usize];
+            let c1323: T = reference.track[9usize][0usize];
+            let c1324: T = reference.track[9usize][1usize];
+            let c1382: T = c1321 - c1323;
+            let c1384: T = c1382
                 * <T as ::mpc_runtime::Scalar>::constant(0.6457457546451526);
-            let c1349: T = c1215 + c1348;
-            let c1353: T = c1346
-                * <T as ::mpc_runtime::Scalar>::constant(0.12533467165666504);
-            let c1354: T = c1220 + c1353;
-            let c1359: T = <T as ::mpc_runtime::Scalar>::constant(0.6760542948317384)
-                * c1346;
-            let c1360: T = c1226 + c1359;
-            let c1365: T = <T as ::mpc_runtime::Scalar>::constant(0.1164724851666982)
-                * c1346;
-            let c1366: T = c1232 + c1365;
-            let c1371: T = <T as ::mpc_runtime::Scalar>::constant(0.7082707356632301)
-                * c1346;
-            let c1372: T = c1238 + c1371;
-            let c1377: T = <T as ::mpc_runtime::Scalar>::constant(0.10656986505566)
-                * c1346;
-            let c1378: T = c1244 + c1377;
-            let c1384: T = c1346
-                * <T as ::mpc_runtime::Scalar>::constant(6.051481872715);
             let c1385: T = c1251 + c1384;
-            let c1401: T = c1346
-                * <T as ::mpc_runtime::Scalar>::constant(0.36149430996600007);
+            let c1389: T = c1382
+                * <T as ::mpc_runtime::Scalar>::constant(0.12533467165666504);
+            let c1390: T = c1256 + c1389;
+            let c1395: T = <T as ::mpc_runtime::Scalar>::constant(0.6760542948317384)
+                * c1382;
+            let c1396: T = c1262 + c1395;
+            let c1401: T = <T as ::mpc_runtime::Scalar>::constant(0.1164724851666982)
+                * c1382;
             let c1402: T = c1268 + c1401;
-            let c1419: T = c1345 - c1288;
-            let c1421: T = c1419
+            let c1407: T = <T as ::mpc_runtime::Scalar>::constant(0.7082707356632301)
+                * c1382;
+            let c1408: T = c1274 + c1407;
+            let c1413: T = <T as ::mpc_runtime::Scalar>::constant(0.10656986505566)
+                * c1382;
+            let c1414: T = c1280 + c1413;
+            let c1420: T = c1382
+                * <T as ::mpc_runtime::Scalar>::constant(6.051481872715);
+            let c1421: T = c1287 + c1420;
+            let c1437: T = c1382
+                * <T as ::mpc_runtime::Scalar>::constant(0.36149430996600007);
+            let c1438: T = c1304 + c1437;
+            let c1455: T = c1322 - c1324;
+            let c1457: T = c1455
                 * <T as ::mpc_runtime::Scalar>::constant(0.1880020074849975);
-            let c1422: T = c1349 + c1421;
-            let c1426: T = c1419
-                * <T as ::mpc_runtime::Scalar>::constant(0.7084130904734849);
-            let c1427: T = c1354 + c1426;
-            let c1432: T = <T as ::mpc_runtime::Scalar>::constant(0.17470872775004725)
-                * c1419;
-            let c1433: T = c1360 + c1432;
-            let c1438: T = <T as ::mpc_runtime::Scalar>::constant(0.7342905374150874)
-                * c1419;
-            let c1439: T = c1366 + c1438;
-            let c1444: T = <T as ::mpc_runtime::Scalar>::constant(0.15985479758348994)
-                * c1419;
-            let c1445: T = c1372 + c1444;
-            let c1450: T = <T as ::mpc_runtime::Scalar>::constant(0.76155566819106)
-                * c1419;
-            let c1451: T = c1378 + c1450;
-            let c1457: T = c1419
-                * <T as ::mpc_runtime::Scalar>::constant(0.542241464949);
             let c1458: T = c1385 + c1457;
-            let c1474: T = c1419
-                * <T as ::mpc_runtime::Scalar>::constant(6.232229027698);
+            let c1462: T = c1455
+                * <T as ::mpc_runtime::Scalar>::constant(0.7084130904734849);
+            let c1463: T = c1390 + c1462;
+            let c1468: T = <T as ::mpc_runtime::Scalar>::constant(0.17470872775004725)
+                * c1455;
+            let c1469: T = c1396 + c1468;
+            let c1474: T = <T as ::mpc_runtime::Scalar>::constant(0.7342905374150874)
+                * c1455;
             let c1475: T = c1402 + c1474;
-            let c1492: T = self.obs[10usize][0usize];
-            let c1493: T = self.obs[10usize][1usize];
-            let c1494: T = reference.track[10usize][0usize];
-            let c1495: T = reference.track[10usize][1usize];
-            let c1521: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.06172185070625948);
-            let c1522: T = c1492 - c1521;
-            let c1523: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.013323619988330149);
-            let c1524: T = c1522 - c1523;
-            let c1525: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.06457457546451525);
-            let c1526: T = c1524 - c1525;
-            let c1527: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.012533467165666504);
-            let c1528: T = c1526 - c1527;
-            let c1529: T = c4
-                * <T as ::mpc_runtime::Scalar>::constant(0.06760542948317384);
-            let c1530: T = c1528 - c1529;
-            let c1531: T = c5
-                * <T as ::mpc_runtime::Scalar>::constant(0.01164724851666982);
-            let c1532: T = c1530 - c1531;
-            let c1533: T = c6
-                * <T as ::mpc_runtime::Scalar>::constant(0.675975260837823);
-            let c1534: T = c1532 - c1533;
-            let c1535: T = c7
-                * <T as ::mpc_runtime::Scalar>::constant(0.046806417502166006);
-            let c1536: T = c1534 - c1535;
-            let c1537: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.01998542998249522);
-            let c1538: T = c1493 - c1537;
-            let c1539: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.06838366070042455);
-            let c1540: T = c1538 - c1539;
-            let c1541: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.01880020074849975);
-            let c1542: T = c1540 - c1541;
-            let c1543: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.07084130904734849);
-            let c1544: T = c1542 - c1543;
-            let c1545: T = c4
-                * <T as ::mpc_runtime::Scalar>::constant(0.017470872775004725);
-            let c1546: T = c1544 - c1545;
-            let c1547: T = c5
-                * <T as ::mpc_runtime::Scalar>::constant(0.07342905374150874);
-            let c1548: T = c1546 - c1547;
-            let c1549: T = c6
-                * <T as ::mpc_runtime::Scalar>::constant(0.070209626253249);
-            let c1550: T = c1548 - c1549;
-            let c1551: T = c7
-                * <T as ::mpc_runtime::Scalar>::constant(0.6993784695889059);
-            let c1552: T = c1550 - c1551;
-            let c1553: T = c1536 - c1494;
-            let c1555: T = c1553
+            let c1480: T = <T as ::mpc_runtime::Scalar>::constant(0.15985479758348994)
+                * c1455;
+            let c1481: T = c1408 + c1480;
+            let c1486: T = <T as ::mpc_runtime::Scalar>::constant(0.76155566819106)
+                * c1455;
+            let c1487: T = c1414 + c1486;
+            let c1493: T = c1455
+                * <T as ::mpc_runtime::Scalar>::constant(0.542241464949);
+            let c1494: T = c1421 + c1493;
+            let c1510: T = c1455
+                * <T as ::mpc_runtime::Scalar>::constant(6.232229027698);
+            let c1511: T = c1438 + c1510;
+            let c1528: T = self.obs[10usize][0usize];
+            let c1529: T = self.obs[10usize][1usize];
+            let c1530: T = reference.track[10usize][0usize];
+            let c1531: T = reference.track[10usize][1usize];
+            let c1589: T = c1528 - c1530;
+            let c1591: T = c1589
                 * <T as ::mpc_runtime::Scalar>::constant(0.6172185070625948);
-            let c1556: T = c1422 + c1555;
-            let c1560: T = c1553
-                * <T as ::mpc_runtime::Scalar>::constant(0.1332361998833015);
-            let c1561: T = c1427 + c1560;
-            let c1566: T = <T as ::mpc_runtime::Scalar>::constant(0.6457457546451526)
-                * c1553;
-            let c1567: T = c1433 + c1566;
-            let c1572: T = <T as ::mpc_runtime::Scalar>::constant(0.12533467165666504)
-                * c1553;
-            let c1573: T = c1439 + c1572;
-            let c1578: T = <T as ::mpc_runtime::Scalar>::constant(0.6760542948317384)
-                * c1553;
-            let c1579: T = c1445 + c1578;
-            let c1584: T = <T as ::mpc_runtime::Scalar>::constant(0.1164724851666982)
-                * c1553;
-            let c1585: T = c1451 + c1584;
-            let c1591: T = c1553
-                * <T as ::mpc_runtime::Scalar>::constant(6.75975260837823);
             let c1592: T = c1458 + c1591;
-            let c1608: T = c1553
-                * <T as ::mpc_runtime::Scalar>::constant(0.4680641750216601);
+            let c1596: T = c1589
+                * <T as ::mpc_runtime::Scalar>::constant(0.1332361998833015);
+            let c1597: T = c1463 + c1596;
+            let c1602: T = <T as ::mpc_runtime::Scalar>::constant(0.6457457546451526)
+                * c1589;
+            let c1603: T = c1469 + c1602;
+            let c1608: T = <T as ::mpc_runtime::Scalar>::constant(0.12533467165666504)
+                * c1589;
             let c1609: T = c1475 + c1608;
-            let c1626: T = c1552 - c1495;
-            let c1628: T = c1626
+            let c1614: T = <T as ::mpc_runtime::Scalar>::constant(0.6760542948317384)
+                * c1589;
+            let c1615: T = c1481 + c1614;
+            let c1620: T = <T as ::mpc_runtime::Scalar>::constant(0.1164724851666982)
+                * c1589;
+            let c1621: T = c1487 + c1620;
+            let c1627: T = c1589
+                * <T as ::mpc_runtime::Scalar>::constant(6.75975260837823);
+            let c1628: T = c1494 + c1627;
+            let c1644: T = c1589
+                * <T as ::mpc_runtime::Scalar>::constant(0.4680641750216601);
+            let c1645: T = c1511 + c1644;
+            let c1662: T = c1529 - c1531;
+            let c1664: T = c1662
                 * <T as ::mpc_runtime::Scalar>::constant(0.1998542998249522);
-            let c1629: T = c1556 + c1628;
-            let c1633: T = c1626
-                * <T as ::mpc_runtime::Scalar>::constant(0.6838366070042455);
-            let c1634: T = c1561 + c1633;
-            let c1639: T = <T as ::mpc_runtime::Scalar>::constant(0.1880020074849975)
-                * c1626;
-            let c1640: T = c1567 + c1639;
-            let c1645: T = <T as ::mpc_runtime::Scalar>::constant(0.7084130904734849)
-                * c1626;
-            let c1646: T = c1573 + c1645;
-            let c1651: T = <T as ::mpc_runtime::Scalar>::constant(0.17470872775004725)
-                * c1626;
-            let c1652: T = c1579 + c1651;
-            let c1657: T = <T as ::mpc_runtime::Scalar>::constant(0.7342905374150874)
-                * c1626;
-            let c1658: T = c1585 + c1657;
-            let c1664: T = c1626
-                * <T as ::mpc_runtime::Scalar>::constant(0.70209626253249);
             let c1665: T = c1592 + c1664;
-            let c1681: T = c1626
-                * <T as ::mpc_runtime::Scalar>::constant(6.993784695889059);
+            let c1669: T = c1662
+                * <T as ::mpc_runtime::Scalar>::constant(0.6838366070042455);
+            let c1670: T = c1597 + c1669;
+            let c1675: T = <T as ::mpc_runtime::Scalar>::constant(0.1880020074849975)
+                * c1662;
+            let c1676: T = c1603 + c1675;
+            let c1681: T = <T as ::mpc_runtime::Scalar>::constant(0.7084130904734849)
+                * c1662;
             let c1682: T = c1609 + c1681;
-            let c1699: T = self.obs[11usize][0usize];
-            let c1700: T = self.obs[11usize][1usize];
-            let c1701: T = reference.track[11usize][0usize];
-            let c1702: T = reference.track[11usize][1usize];
-            let c1728: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.05903546677059641);
-            let c1729: T = c1699 - c1728;
-            let c1730: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.014025112202922132);
-            let c1731: T = c1729 - c1730;
-            let c1732: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.06172185070625948);
-            let c1733: T = c1731 - c1732;
-            let c1734: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.013323619988330149);
-            let c1735: T = c1733 - c1734;
-            let c1736: T = c4
-                * <T as ::mpc_runtime::Scalar>::constant(0.06457457546451525);
-            let c1737: T = c1735 - c1736;
-            let c1738: T = c5
-                * <T as ::mpc_runtime::Scalar>::constant(0.012533467165666504);
-            let c1739: T = c1737 - c1738;
-            let c1740: T = c6
-                * <T as ::mpc_runtime::Scalar>::constant(0.7435806903209967);
-            let c1741: T = c1739 - c1740;
-            let c1742: T = c7
-                * <T as ::mpc_runtime::Scalar>::constant(0.05845366601883582);
-            let c1743: T = c1741 - c1742;
-            let c1744: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.021037668304383195);
-            let c1745: T = c1700 - c1744;
-            let c1746: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.06604802287205747);
-            let c1747: T = c1745 - c1746;
-            let c1748: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.01998542998249522);
-            let c1749: T = c1747 - c1748;
-            let c1750: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.06838366070042455);
-            let c1751: T = c1749 - c1750;
-            let c1752: T = c4
-                * <T as ::mpc_runtime::Scalar>::constant(0.01880020074849975);
-            let c1753: T = c1751 - c1752;
-            let c1754: T = c5
-                * <T as ::mpc_runtime::Scalar>::constant(0.07084130904734849);
-            let c1755: T = c1753 - c1754;
-            let c1756: T = c6
-                * <T as ::mpc_runtime::Scalar>::constant(0.08768049902825373);
-            let c1757: T = c1755 - c1756;
-            let c1758: T = c7
-                * <T as ::mpc_runtime::Scalar>::constant(0.7728075233304146);
-            let c1759: T = c1757 - c1758;
-            let c1760: T = c1743 - c1701;
-            let c1762: T = c1760
+            let c1687: T = <T as ::mpc_runtime::Scalar>::constant(0.17470872775004725)
+                * c1662;
+            let c1688: T = c1615 + c1687;
+            let c1693: T = <T as ::mpc_runtime::Scalar>::constant(0.7342905374150874)
+                * c1662;
+            let c1694: T = c1621 + c1693;
+            let c1700: T = c1662
+                * <T as ::mpc_runtime::Scalar>::constant(0.70209626253249);
+            let c1701: T = c1628 + c1700;
+            let c1717: T = c1662
+                * <T as ::mpc_runtime::Scalar>::constant(6.993784695889059);
+            let c1718: T = c1645 + c1717;
+            let c1735: T = self.obs[11usize][0usize];
+            let c1736: T = self.obs[11usize][1usize];
+            let c1737: T = reference.track[11usize][0usize];
+            let c1738: T = reference.track[11usize][1usize];
+            let c1796: T = c1735 - c1737;
+            let c1798: T = c1796
                 * <T as ::mpc_runtime::Scalar>::constant(0.5903546677059641);
-            let c1763: T = c1629 + c1762;
-            let c1767: T = c1760
-                * <T as ::mpc_runtime::Scalar>::constant(0.14025112202922133);
-            let c1768: T = c1634 + c1767;
-            let c1773: T = <T as ::mpc_runtime::Scalar>::constant(0.6172185070625948)
-                * c1760;
-            let c1774: T = c1640 + c1773;
-            let c1779: T = <T as ::mpc_runtime::Scalar>::constant(0.1332361998833015)
-                * c1760;
-            let c1780: T = c1646 + c1779;
-            let c1785: T = <T as ::mpc_runtime::Scalar>::constant(0.6457457546451526)
-                * c1760;
-            let c1786: T = c1652 + c1785;
-            let c1791: T = <T as ::mpc_runtime::Scalar>::constant(0.12533467165666504)
-                * c1760;
-            let c1792: T = c1658 + c1791;
-            let c1798: T = c1760
-                * <T as ::mpc_runtime::Scalar>::constant(7.435806903209967);
             let c1799: T = c1665 + c1798;
-            let c1815: T = c1760
-                * <T as ::mpc_runtime::Scalar>::constant(0.5845366601883583);
+            let c1803: T = c1796
+                * <T as ::mpc_runtime::Scalar>::constant(0.14025112202922133);
+            let c1804: T = c1670 + c1803;
+            let c1809: T = <T as ::mpc_runtime::Scalar>::constant(0.6172185070625948)
+                * c1796;
+            let c1810: T = c1676 + c1809;
+            let c1815: T = <T as ::mpc_runtime::Scalar>::constant(0.1332361998833015)
+                * c1796;
             let c1816: T = c1682 + c1815;
-            let c1833: T = c1759 - c1702;
-            let c1835: T = c1833
+            let c1821: T = <T as ::mpc_runtime::Scalar>::constant(0.6457457546451526)
+                * c1796;
+            let c1822: T = c1688 + c1821;
+            let c1827: T = <T as ::mpc_runtime::Scalar>::constant(0.12533467165666504)
+                * c1796;
+            let c1828: T = c1694 + c1827;
+            let c1834: T = c1796
+                * <T as ::mpc_runtime::Scalar>::constant(7.435806903209967);
+            let c1835: T = c1701 + c1834;
+            let c1851: T = c1796
+                * <T as ::mpc_runtime::Scalar>::constant(0.5845366601883583);
+            let c1852: T = c1718 + c1851;
+            let c1869: T = c1736 - c1738;
+            let c1871: T = c1869
                 * <T as ::mpc_runtime::Scalar>::constant(0.21037668304383195);
-            let c1836: T = c1763 + c1835;
-            let c1840: T = c1833
-                * <T as ::mpc_runtime::Scalar>::constant(0.6604802287205747);
-            let c1841: T = c1768 + c1840;
-            let c1846: T = <T as ::mpc_runtime::Scalar>::constant(0.1998542998249522)
-                * c1833;
-            let c1847: T = c1774 + c1846;
-            let c1852: T = <T as ::mpc_runtime::Scalar>::constant(0.6838366070042455)
-                * c1833;
-            let c1853: T = c1780 + c1852;
-            let c1858: T = <T as ::mpc_runtime::Scalar>::constant(0.1880020074849975)
-                * c1833;
-            let c1859: T = c1786 + c1858;
-            let c1864: T = <T as ::mpc_runtime::Scalar>::constant(0.7084130904734849)
-                * c1833;
-            let c1865: T = c1792 + c1864;
-            let c1871: T = c1833
-                * <T as ::mpc_runtime::Scalar>::constant(0.8768049902825372);
             let c1872: T = c1799 + c1871;
-            let c1888: T = c1833
-                * <T as ::mpc_runtime::Scalar>::constant(7.728075233304146);
+            let c1876: T = c1869
+                * <T as ::mpc_runtime::Scalar>::constant(0.6604802287205747);
+            let c1877: T = c1804 + c1876;
+            let c1882: T = <T as ::mpc_runtime::Scalar>::constant(0.1998542998249522)
+                * c1869;
+            let c1883: T = c1810 + c1882;
+            let c1888: T = <T as ::mpc_runtime::Scalar>::constant(0.6838366070042455)
+                * c1869;
             let c1889: T = c1816 + c1888;
-            self.qp.g[0usize] = c1836;
-            self.qp.g[1usize] = c1841;
-            self.qp.g[2usize] = c1847;
-            self.qp.g[3usize] = c1853;
-            self.qp.g[4usize] = c1859;
-            self.qp.g[5usize] = c1865;
-            self.qp.g[6usize] = c1872;
-            self.qp.g[7usize] = c1889;
+            let c1894: T = <T as ::mpc_runtime::Scalar>::constant(0.1880020074849975)
+                * c1869;
+            let c1895: T = c1822 + c1894;
+            let c1900: T = <T as ::mpc_runtime::Scalar>::constant(0.7084130904734849)
+                * c1869;
+            let c1901: T = c1828 + c1900;
+            let c1907: T = c1869
+                * <T as ::mpc_runtime::Scalar>::constant(0.8768049902825372);
+            let c1908: T = c1835 + c1907;
+            let c1924: T = c1869
+                * <T as ::mpc_runtime::Scalar>::constant(7.728075233304146);
+            let c1925: T = c1852 + c1924;
+            self.qp.g[0usize] = c1872;
+            self.qp.g[1usize] = c1877;
+            self.qp.g[2usize] = c1883;
+            self.qp.g[3usize] = c1889;
+            self.qp.g[4usize] = c1895;
+            self.qp.g[5usize] = c1901;
+            self.qp.g[6usize] = c1908;
+            self.qp.g[7usize] = c1925;
+        }
+        for a in 0..8usize {
+            let mut s = <T as ::mpc_runtime::Real>::ZERO;
+            for b in 0..8usize {
+                s += self.qp.h[a][b] * self.ubar[b];
+            }
+            self.qp.g[a] -= s;
         }
         let mut lo = [-<T as ::mpc_runtime::Real>::INFINITY; 2usize];
         let mut hi = [<T as ::mpc_runtime::Real>::INFINITY; 2usize];

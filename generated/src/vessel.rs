@@ -2981,7 +2981,7 @@ impl Vessel {
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
     /// derivatives, condensing) and one prediction, counted in the macro; an SQP
     /// iteration repeats it.
-    pub const GENERATED_OPERATIONS: usize = 71952usize;
+    pub const GENERATED_OPERATIONS: usize = 71436usize;
     /// Whether the condensing code is unrolled over the stages (else a loop).
     pub const UNROLLED: bool = false;
 }
@@ -3141,16 +3141,34 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
         {
+            let c0: T = self.ubar[0usize];
+            let c1: T = self.ubar[1usize];
+            let c2: T = self.ubar[2usize];
+            let c3: T = self.ubar[3usize];
+            let c4: T = self.ubar[4usize];
+            let c5: T = self.ubar[5usize];
             let c6: T = uref[0usize];
             let c7: T = uref[1usize];
             let c13: T = c6 * <T as ::mpc_runtime::Scalar>::constant(-0.002);
             let c16: T = c7 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
-            self.gsum[0usize] = c13;
-            self.gsum[1usize] = c16;
-            self.gsum[2usize] = c13;
-            self.gsum[3usize] = c16;
-            self.gsum[4usize] = c13;
-            self.gsum[5usize] = c16;
+            let c17: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.002);
+            let c18: T = c13 + c17;
+            let c19: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.02);
+            let c20: T = c16 + c19;
+            let c21: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.002);
+            let c22: T = c13 + c21;
+            let c23: T = c3 * <T as ::mpc_runtime::Scalar>::constant(0.02);
+            let c24: T = c16 + c23;
+            let c25: T = c4 * <T as ::mpc_runtime::Scalar>::constant(0.002);
+            let c26: T = c13 + c25;
+            let c27: T = c5 * <T as ::mpc_runtime::Scalar>::constant(0.02);
+            let c28: T = c16 + c27;
+            self.gsum[0usize] = c18;
+            self.gsum[1usize] = c20;
+            self.gsum[2usize] = c22;
+            self.gsum[3usize] = c24;
+            self.gsum[4usize] = c26;
+            self.gsum[5usize] = c28;
         }
         self.hsum[0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.002);
         self.hsum[1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
@@ -3591,30 +3609,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
                 let c402: T = c400 + c401;
                 let c403: T = c72 * c105;
                 let c404: T = c402 + c403;
-                let c405: T = c0 * c120;
-                let c406: T = c106 - c405;
-                let c407: T = c1 * c130;
-                let c408: T = c406 - c407;
-                let c409: T = c2 * c140;
-                let c410: T = c408 - c409;
-                let c411: T = c3 * c150;
-                let c412: T = c410 - c411;
-                let c413: T = c4 * c160;
-                let c414: T = c412 - c413;
-                let c415: T = c5 * c170;
-                let c416: T = c414 - c415;
-                let c417: T = c0 * c180;
-                let c418: T = c107 - c417;
-                let c419: T = c1 * c190;
-                let c420: T = c418 - c419;
-                let c421: T = c2 * c200;
-                let c422: T = c420 - c421;
-                let c423: T = c3 * c210;
-                let c424: T = c422 - c423;
-                let c425: T = c4 * c220;
-                let c426: T = c424 - c425;
-                let c427: T = c5 * c230;
-                let c428: T = c426 - c427;
                 let c429: T = c0 * c369;
                 let c430: T = c108 - c429;
                 let c431: T = c1 * c376;
@@ -3627,7 +3621,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
                 let c438: T = c436 - c437;
                 let c439: T = c5 * c404;
                 let c440: T = c438 - c439;
-                let c441: T = c416 - c109;
+                let c441: T = c106 - c109;
                 let c443: T = c120 * <T as ::mpc_runtime::Scalar>::constant(20.0);
                 let c444: T = c441 * c443;
                 let c445: T = c64 + c444;
@@ -3688,7 +3682,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
                 let c500: T = c62 + c499;
                 let c501: T = c170 * c488;
                 let c502: T = c63 + c501;
-                let c503: T = c428 - c110;
+                let c503: T = c107 - c110;
                 let c504: T = c180 * <T as ::mpc_runtime::Scalar>::constant(20.0);
                 let c505: T = c503 * c504;
                 let c506: T = c445 + c505;
@@ -4247,30 +4241,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
                     let c402: T = c400 + c401;
                     let c403: T = c72 * c105;
                     let c404: T = c402 + c403;
-                    let c405: T = c0 * c120;
-                    let c406: T = c106 - c405;
-                    let c407: T = c1 * c130;
-                    let c408: T = c406 - c407;
-                    let c409: T = c2 * c140;
-                    let c410: T = c408 - c409;
-                    let c411: T = c3 * c150;
-                    let c412: T = c410 - c411;
-                    let c413: T = c4 * c160;
-                    let c414: T = c412 - c413;
-                    let c415: T = c5 * c170;
-                    let c416: T = c414 - c415;
-                    let c417: T = c0 * c180;
-                    let c418: T = c107 - c417;
-                    let c419: T = c1 * c190;
-                    let c420: T = c418 - c419;
-                    let c421: T = c2 * c200;
-                    let c422: T = c420 - c421;
-                    let c423: T = c3 * c210;
-                    let c424: T = c422 - c423;
-                    let c425: T = c4 * c220;
-                    let c426: T = c424 - c425;
-                    let c427: T = c5 * c230;
-                    let c428: T = c426 - c427;
                     let c429: T = c0 * c369;
                     let c430: T = c108 - c429;
                     let c431: T = c1 * c376;
@@ -4283,7 +4253,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
                     let c438: T = c436 - c437;
                     let c439: T = c5 * c404;
                     let c440: T = c438 - c439;
-                    let c441: T = c416 - c109;
+                    let c441: T = c106 - c109;
                     let c443: T = c120 * <T as ::mpc_runtime::Scalar>::constant(20.0);
                     let c444: T = c441 * c443;
                     let c445: T = c64 + c444;
@@ -4344,7 +4314,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
                     let c500: T = c62 + c499;
                     let c501: T = c170 * c488;
                     let c502: T = c63 + c501;
-                    let c503: T = c428 - c110;
+                    let c503: T = c107 - c110;
                     let c504: T = c180 * <T as ::mpc_runtime::Scalar>::constant(20.0);
                     let c505: T = c503 * c504;
                     let c506: T = c445 + c505;
@@ -4493,6 +4463,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
         }
         for a in 0..6usize {
             self.qp.g[a] = self.gsum[a];
+        }
+        for a in 0..6usize {
+            let mut s = <T as ::mpc_runtime::Real>::ZERO;
+            for b in 0..6usize {
+                s += self.qp.h[a][b] * self.ubar[b];
+            }
+            self.qp.g[a] -= s;
         }
         let mut lo = [-<T as ::mpc_runtime::Real>::INFINITY; 2usize];
         let mut hi = [<T as ::mpc_runtime::Real>::INFINITY; 2usize];

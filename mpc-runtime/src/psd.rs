@@ -140,16 +140,14 @@ fn floor_2<T: Real, const L: usize>(packed: &[T; L], floor: T) -> [T; L] {
 /// The eigenvalue floor of [`convexify_block`], relative to the block's largest entry.
 pub const RELATIVE_FLOOR: f64 = 1e-6;
 
-/// Makes the leading `K x K` block of a QP's Hessian `h` positive definite, keeping the
-/// model's gradient at `at`: the block's eigenvalues below [`RELATIVE_FLOOR`] times its
-/// largest entry are raised to that floor ([`floor_eigenvalues`]), and `g` takes `(H_before -
-/// H_after) at`, so `h at + g` is unchanged. The exact-Hessian SQP's step: where the exact
-/// Hessian is positive definite, the QP is its Newton model; elsewhere, a convex one with the
-/// same gradient. `L = K (K + 1) / 2`.
+/// Makes the leading `K x K` block of a QP's Hessian `h` positive definite: its eigenvalues
+/// below [`RELATIVE_FLOOR`] times its largest entry are raised to that floor
+/// ([`floor_eigenvalues`]). The exact-Hessian SQP's convexification: where the exact Hessian
+/// is positive definite, the QP is its Newton model; elsewhere, a convex one (the caller
+/// forms the QP's linear term from the gradient after this, so the model keeps it).
+/// `L = K (K + 1) / 2`.
 pub fn convexify_block<T: Real, const N: usize, const K: usize, const L: usize>(
     h: &mut [[T; N]; N],
-    g: &mut [T; N],
-    at: &[T; K],
 ) {
     let mut packed = [T::ZERO; L];
     let mut scale = T::ZERO;
@@ -165,13 +163,6 @@ pub fn convexify_block<T: Real, const N: usize, const K: usize, const L: usize>(
     let mut k = 0;
     for a in 0..K {
         for b in 0..=a {
-            let d = packed[k] - floored[k];
-            if d != T::ZERO {
-                g[a] += d * at[b];
-                if a != b {
-                    g[b] += d * at[a];
-                }
-            }
             h[a][b] = floored[k];
             h[b][a] = floored[k];
             k += 1;

@@ -16,7 +16,9 @@
 //!   as the body of a loop over the stages, so long horizons stay cheap to compile.
 //!
 //! The QP's decision vector is `z = [u_0, .., u_{Nc-1}, slacks]`; its objective is the cost
-//! of [`mpc_runtime::mpc`] (so `H` carries the factor 2 of the squares).
+//! of [`mpc_runtime::mpc`] (so `H` carries the factor 2 of the squares). The graph sums the
+//! objective's gradient at `ubar`; the QP's linear term is that minus `H ubar`, taken once
+//! after the stages (not per stage and quantity).
 
 use mpc_runtime::mpc::{Limit, Quantity};
 
@@ -371,7 +373,8 @@ pub struct Running {
     pub sens: Vec<Id>,
     /// The Hessian's move block, lower triangle, row-major (`h[a][b]`, `b <= a`).
     pub h: Vec<Id>,
-    /// The gradient's move part.
+    /// The objective's gradient in the moves at `ubar` (the QP's linear term is this minus
+    /// `H ubar`, which the generated code subtracts once `H` is final).
     pub g: Vec<Id>,
     /// With the exact Hessian, the second-order sensitivities `T_k`: per state, its Hessian
     /// in the moves (packed lower triangle, `ns x move_pairs`, state by state).
@@ -441,6 +444,13 @@ impl<'a> Condenser<'a> {
                 }
             }
         }
+        // The gradient at ubar: these terms' linear part plus their Hessian times ubar.
+        for a in 0..l.nuc {
+            for b in 0..l.nuc {
+                let t = g.mul(h[lower_index(a.max(b), a.min(b))], self.ubar[b]);
+                grad[a] = g.add(grad[a], t);
+            }
+        }
         Running {
             sens: vec![zero; l.ns * l.nuc],
             h,
@@ -500,7 +510,8 @@ impl<'a> Condenser<'a> {
             coeffs.push(row);
             offsets.push(offset);
         }
-        // Tracking: q (G U + offset - r)^2 adds 2q G'G to H and 2q G'(offset - r) to g.
+        // Tracking: q (G (U - ubar) + ybar - r)^2 adds 2q G'G to H and 2q G'(ybar - r) to
+        // the gradient (at ubar).
         let mut h = run.h.clone();
         let mut grad = run.g.clone();
         let terminal = if input.terminal { &l.terminal[..] } else { &[] };
@@ -509,7 +520,7 @@ impl<'a> Condenser<'a> {
                 continue;
             }
             let row = &coeffs[t.observed];
-            let d = g.sub(offsets[t.observed], input.reference[t.column]);
+            let d = g.sub(input.observed[t.observed], input.reference[t.column]);
             for p in 0..nuc {
                 let wp = g.scale(2.0 * t.weight, row[p]);
                 let gp = g.mul(wp, d);
@@ -522,33 +533,11 @@ impl<'a> Condenser<'a> {
         }
         // Penalties, by generalised Gauss-Newton: with G = d x_args / d U = the rows of S
         // for the arguments, P = [Hess phi]_+ and the gradient q, phi adds G'PG to H and
-        // G'(q - P G ubar) to g.
+        // G'q to the gradient.
         for (args, hess, q) in &input.penalties {
             let na = args.len();
             let p = |i: usize, j: usize| hess[lower_index(i.max(j), i.min(j))];
             let rows_a: Vec<&[Id]> = args.iter().map(|i| &sens[i * nuc..(i + 1) * nuc]).collect();
-            // v = G ubar, w = q - P v.
-            let v: Vec<Id> = rows_a
-                .iter()
-                .map(|row| {
-                    let mut acc = g.constant(0.0);
-                    for c in 0..nuc {
-                        let t = g.mul(row[c], self.ubar[c]);
-                        acc = g.add(acc, t);
-                    }
-                    acc
-                })
-                .collect();
-            let w: Vec<Id> = (0..na)
-                .map(|i| {
-                    let mut acc = q[i];
-                    for j in 0..na {
-                        let t = g.mul(p(i, j), v[j]);
-                        acc = g.sub(acc, t);
-                    }
-                    acc
-                })
-                .collect();
             // PG, column by column.
             let pg: Vec<Vec<Id>> = (0..na)
                 .map(|i| {
@@ -566,7 +555,7 @@ impl<'a> Condenser<'a> {
                 .collect();
             for a in 0..nuc {
                 for i in 0..na {
-                    let t = g.mul(rows_a[i][a], w[i]);
+                    let t = g.mul(rows_a[i][a], q[i]);
                     grad[a] = g.add(grad[a], t);
                 }
                 for b in 0..=a {
@@ -580,7 +569,7 @@ impl<'a> Condenser<'a> {
             }
         }
         let curv = if l.exact_hessian {
-            self.curvature(input, run, &sens, &mut h, &mut grad)
+            self.curvature(input, run, &sens, &mut h)
         } else {
             Vec::new()
         };
@@ -608,15 +597,14 @@ impl<'a> Condenser<'a> {
     /// Z' F_i Z` per state `i` (`Z = [S_k; E_m]` the sensitivities of `(x_k, u_k)`, `F_i` the
     /// Hessian of `x+_i` in `(x, u)`), then, with `gamma` the gradient of stage `k+1`'s cost
     /// in `x_{k+1}` at the nominal point (tracking residuals and penalty gradients), `C =
-    /// sum_i gamma_i T_{k+1,i} + sum_t 2 w_t (ybar - r) S' [Hess y_t] S` added to `H` and
-    /// `-C ubar` to `g` (the QP stays in the moves themselves). Returns `T_{k+1}`.
+    /// sum_i gamma_i T_{k+1,i} + sum_t 2 w_t (ybar - r) S' [Hess y_t] S` added to `H`.
+    /// Returns `T_{k+1}`.
     fn curvature(
         &mut self,
         input: &StageInputs,
         run: &Running,
         sens: &[Id],
         h: &mut [Id],
-        grad: &mut [Id],
     ) -> Vec<Id> {
         let l = self.layout;
         let (ns, nu, nuc) = (l.ns, l.nu, l.nuc);
@@ -694,7 +682,7 @@ impl<'a> Condenser<'a> {
                 gamma[*s] = g.add(gamma[*s], q[i]);
             }
         }
-        // C, added to H and -C ubar to g.
+        // C, added to H.
         let mut c_move = vec![zero; pairs];
         for a in 0..nuc {
             for b in 0..=a {
@@ -714,15 +702,8 @@ impl<'a> Condenser<'a> {
                 c_move[lower_index(a, b)] = acc;
             }
         }
-        for a in 0..nuc {
-            for b in 0..=a {
-                let e = lower_index(a, b);
-                h[e] = g.add(h[e], c_move[e]);
-            }
-            for b in 0..nuc {
-                let t = g.mul(packed(&c_move, a, b), self.ubar[b]);
-                grad[a] = g.sub(grad[a], t);
-            }
+        for (e, c) in c_move.iter().enumerate() {
+            h[e] = g.add(h[e], *c);
         }
         curv
     }

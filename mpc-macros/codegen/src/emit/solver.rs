@@ -914,7 +914,8 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
     let reference = type_name(model, "Reference");
     let step = type_name(model, "Step");
     let condense = &cond.per_solve;
-    let generated_ops = np * per_stage_model_ops + cond.operations + np * f.step.operations;
+    let generated_ops =
+        np * per_stage_model_ops + cond.operations + 2 * nuc * nuc + np * f.step.operations;
     let last_move = nc - 1;
     let loop_note = if unroll {
         "unrolled"
@@ -963,9 +964,9 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
         )
     };
     // The exact Hessian's condensed move block, made positive definite.
-    let convexify = layout.exact_hessian.then(|| {
-        quote!(#rt::psd::convexify_block::<T, #n, #nuc, #pairs>(&mut self.qp.h, &mut self.qp.g, &self.ubar);)
-    });
+    let convexify = layout
+        .exact_hessian
+        .then(|| quote!(#rt::psd::convexify_block::<T, #n, #nuc, #pairs>(&mut self.qp.h);));
     let fields = quote! {
         qp: #rt::qp::QpProblem<T, #n, #m>,
         solver: #solver_type,
@@ -1122,6 +1123,15 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 }
                 #condense
                 #convexify
+                // The QP's linear term: the objective's gradient at ubar (the condensing's
+                // sums) minus H ubar.
+                for a in 0..#nuc {
+                    let mut s = #zero;
+                    for b in 0..#nuc {
+                        s += self.qp.h[a][b] * self.ubar[b];
+                    }
+                    self.qp.g[a] -= s;
+                }
                 let mut lo = [-#inf; #nu];
                 let mut hi = [#inf; #nu];
                 #bounds
