@@ -516,3 +516,60 @@ fn soft_rows_without_slacks_match_the_full_solve() {
         "{without} without, {with} with"
     );
 }
+
+/// A condensed Hessian with entries of `1e-229` (an obstacle unicycle standing still: its
+/// turn-rate sensitivities underflow along the horizon) once made the Givens rotations'
+/// `sqrt(a^2 + b^2)` zero and the solve `Infeasible` on a box; the rotation's length is now
+/// scaled. The answer is the one without the tiny entries: every speed at its lower bound.
+#[test]
+fn tiny_hessian_entries_do_not_break_the_rotations() {
+    let t = [
+        7.753e-229, 7.236e-229, 6.719e-228, 6.383e-228, 3.024e-228, 3.057e-227,
+    ];
+    let mut qp = QpProblem::<f64, 6, 0>::unconstrained();
+    qp.h = [
+        [
+            87.7552190467774,
+            t[0],
+            81.43153777699224,
+            t[1],
+            529.9549955504496,
+            t[4],
+        ],
+        [t[0], 0.4, t[0], -0.1, t[2], 0.0],
+        [
+            81.43153777699224,
+            t[0],
+            81.93153777699224,
+            t[1],
+            529.8549955504495,
+            t[4],
+        ],
+        [t[1], -0.1, t[1], 0.4, t[3], -0.1],
+        [
+            529.9549955504496,
+            t[2],
+            529.8549955504495,
+            t[3],
+            4769.894959954046,
+            t[5],
+        ],
+        [t[4], 0.0, t[4], -0.1, t[5], 0.30000000000000004],
+    ];
+    qp.g = [
+        82.03068829693596,
+        0.0,
+        76.1419757438069,
+        0.0,
+        481.2728423347448,
+        0.0,
+    ];
+    qp.lb = [0.0, -1.5, 0.0, -1.5, 0.0, -1.5];
+    qp.ub = [1.0, 1.5, 1.0, 1.5, 1.0, 1.5];
+    let mut solver = DenseQpSolver::<f64, 6, 0>::new(QpSettings::for_size(6, 0));
+    let s = *solver.solve(&qp, Start::Cold);
+    assert_eq!(s.status, QpStatus::Solved);
+    for (i, z) in s.z.iter().enumerate() {
+        assert!(z.abs() <= 1e-12, "z[{i}] = {z:e}");
+    }
+}

@@ -603,8 +603,7 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
             if b == T::ZERO {
                 continue;
             }
-            let h = (a * a + b * b).sqrt();
-            let (c, s) = (a / h, b / h);
+            let (h, c, s) = givens(a, b);
             self.d[k - 1] = h;
             self.d[k] = T::ZERO;
             rotate_columns(&mut self.jc, k - 1, c, s);
@@ -644,8 +643,7 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
             if b == T::ZERO {
                 continue;
             }
-            let h = (a * a + b * b).sqrt();
-            let (c, s) = (a / h, b / h);
+            let (h, c, s) = givens(a, b);
             self.r[k][k] = h;
             self.r[k + 1][k] = T::ZERO;
             for j in k + 1..q - 1 {
@@ -724,4 +722,14 @@ fn slack_at<T: Real, const N: usize, const M: usize>(
         Side::Upper => hi - v,
         _ => v - lo,
     }
+}
+
+/// The Givens rotation taking `(a, b)`, `b != 0`, to `(h, 0)`: `(h, cos, sin)`, with `h =
+/// |(a, b)|` computed scaled, so that it neither underflows (entries of `1e-229`, which a
+/// condensed Hessian can hold, square to zero) nor overflows.
+fn givens<T: Real>(a: T, b: T) -> (T, T, T) {
+    let m = a.abs().max(b.abs());
+    let (x, y) = (a / m, b / m);
+    let h = m * (x * x + y * y).sqrt();
+    (h, a / h, b / h)
 }
