@@ -262,94 +262,54 @@ impl AsrReplanner {
         let t53: S = t26 * <S as ::mpc_runtime::Scalar>::constant(2.0);
         let t54: S = t34 * <S as ::mpc_runtime::Scalar>::constant(2.0);
         let t54_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t54;
-        let t55: S = t53 * t54_inv;
         let t56: S = t35 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t57: S = t55 * t56;
         let t58: S = t38 * <S as ::mpc_runtime::Scalar>::constant(2.0);
         let t58_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t58;
-        let t59: S = t57 * t58_inv;
-        let t60: S = t55 + t59;
         let t61: S = t39 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t62: S = t60 * t61;
-        let t63: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t62;
-        let t64: S = t45 * t63;
-        let t65: S = -t64;
-        let t66: S = t65 * t44_inv;
         let t67: S = t28 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t68: S = t67 * t54_inv;
-        let t69: S = t56 * t68;
-        let t70: S = t69 * t58_inv;
-        let t71: S = t68 + t70;
-        let t72: S = t61 * t71;
-        let t73: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t72;
-        let t74: S = t45 * t73;
-        let t75: S = -t74;
-        let t76: S = t75 * t44_inv;
-        let t80: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t55;
-        let t81: S = t55 * t80;
-        let t82: S = <S as ::mpc_runtime::Scalar>::constant(2.0) - t81;
-        let t83: S = t82 * t54_inv;
-        let t84: S = t56 * t83;
-        let t85: S = t81 + t84;
-        let t86: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t59;
-        let t87: S = t59 * t86;
-        let t88: S = t85 - t87;
-        let t89: S = t88 * t58_inv;
-        let t90: S = t83 + t89;
-        let t91: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t60;
-        let t92: S = t61 * t90;
-        let t93: S = t60 * t91;
-        let t94: S = t92 + t93;
-        let t95: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t94;
-        let t96: S = t63 * t66;
-        let t97: S = t45 * t95;
-        let t98: S = t96 + t97;
-        let t99: S = -t98;
-        let t100: S = t99 - t96;
-        let t101: S = t100 * t44_inv;
-        let t102: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t68;
-        let t108: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t70;
-        let t113: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t71;
-        let t118: S = t63 * t76;
-        let t122: S = t66 * t73;
-        let t125: S = t68 * t80;
-        let t126: S = -t125;
-        let t127: S = t126 * t54_inv;
-        let t128: S = t56 * t127;
-        let t129: S = t125 + t128;
-        let t130: S = t70 * t86;
-        let t131: S = t129 - t130;
-        let t132: S = t131 * t58_inv;
-        let t133: S = t127 + t132;
-        let t134: S = t71 * t91;
-        let t135: S = t61 * t133;
-        let t136: S = t134 + t135;
-        let t137: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t136;
-        let t138: S = t45 * t137;
-        let t139: S = t122 + t138;
-        let t140: S = -t139;
-        let t141: S = t140 - t118;
-        let t142: S = t141 * t44_inv;
-        let t143: S = t68 * t102;
-        let t144: S = <S as ::mpc_runtime::Scalar>::constant(2.0) - t143;
-        let t145: S = t144 * t54_inv;
-        let t146: S = t56 * t145;
-        let t147: S = t143 + t146;
-        let t148: S = t70 * t108;
-        let t149: S = t147 - t148;
-        let t150: S = t149 * t58_inv;
-        let t151: S = t145 + t150;
-        let t152: S = t71 * t113;
-        let t153: S = t61 * t151;
-        let t154: S = t152 + t153;
-        let t155: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t154;
-        let t156: S = t73 * t76;
-        let t157: S = t45 * t155;
-        let t158: S = t156 + t157;
-        let t159: S = -t158;
-        let t160: S = t159 - t156;
-        let t161: S = t160 * t44_inv;
-        (t45, [t66, t76], [t101, t142, t161])
+        let t80: S = t54_inv;
+        let t81: S = t56 * t80;
+        let t82: S = t81 * t58_inv;
+        let t83: S = t80 + t82;
+        let t84: S = t61 * t83;
+        let t85: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t84;
+        let t86: S = t45 * t85;
+        let t87: S = -t86;
+        let t88: S = t87 * t44_inv;
+        let t89: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t80;
+        let t95: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t82;
+        let t100: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t83;
+        let t132: S = t80 * t89;
+        let t133: S = -t132;
+        let t134: S = t133 * t54_inv;
+        let t135: S = t56 * t134;
+        let t136: S = t132 + t135;
+        let t137: S = t82 * t95;
+        let t138: S = t136 - t137;
+        let t139: S = t138 * t58_inv;
+        let t140: S = t134 + t139;
+        let t141: S = t83 * t100;
+        let t142: S = t61 * t140;
+        let t143: S = t141 + t142;
+        let t144: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t143;
+        let t145: S = t85 * t88;
+        let t146: S = t45 * t144;
+        let t147: S = t145 + t146;
+        let t148: S = -t147;
+        let t149: S = t148 - t145;
+        let t150: S = t149 * t44_inv;
+        let t151: S = t53 * t88;
+        let t152: S = t67 * t88;
+        let t153: S = ::mpc_runtime::Scalar::powi(t53, 2i32);
+        let t154: S = t150 * t153;
+        let t155: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t88;
+        let t156: S = t154 + t155;
+        let t202: S = t53 * t67;
+        let t203: S = t150 * t202;
+        let t204: S = ::mpc_runtime::Scalar::powi(t67, 2i32);
+        let t205: S = t150 * t204;
+        let t206: S = t155 + t205;
+        (t45, [t151, t152], [t156, t203, t206])
     }
     ///Penalty 0's value alone (what the objective sums).
     #[allow(unused_variables, clippy::all)]
@@ -420,31 +380,22 @@ impl AsrReplanner {
         let t45: S = t25 * t44_inv;
         let t53: S = t26 * <S as ::mpc_runtime::Scalar>::constant(2.0);
         let t54: S = t34 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t54_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t54;
-        let t55: S = t53 * t54_inv;
         let t56: S = t35 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t57: S = t55 * t56;
         let t58: S = t38 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t58_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t58;
-        let t59: S = t57 * t58_inv;
-        let t60: S = t55 + t59;
         let t61: S = t39 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t62: S = t60 * t61;
-        let t63: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t62;
-        let t64: S = t45 * t63;
-        let t65: S = -t64;
-        let t66: S = t65 * t44_inv;
         let t67: S = t28 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t68: S = t67 * t54_inv;
-        let t69: S = t56 * t68;
-        let t70: S = t69 * t58_inv;
-        let t71: S = t68 + t70;
-        let t72: S = t61 * t71;
-        let t73: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t72;
-        let t74: S = t45 * t73;
-        let t75: S = -t74;
-        let t76: S = t75 * t44_inv;
-        [t66, t76]
+        let t80: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t54;
+        let t81: S = t56 * t80;
+        let t82: S = t81 / t58;
+        let t83: S = t80 + t82;
+        let t84: S = t61 * t83;
+        let t85: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t84;
+        let t86: S = t45 * t85;
+        let t87: S = -t86;
+        let t88: S = t87 * t44_inv;
+        let t151: S = t53 * t88;
+        let t152: S = t67 * t88;
+        [t151, t152]
     }
     ///The declared continuous dynamics: `x' = f(x, u, p)`.
     #[allow(unused_variables, clippy::all)]
@@ -633,7 +584,7 @@ impl AsrReplanner {
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
     /// derivatives, condensing) and one prediction, counted in the macro; an SQP
     /// iteration repeats it.
-    pub const GENERATED_OPERATIONS: usize = 3522usize;
+    pub const GENERATED_OPERATIONS: usize = 2922usize;
     /// Whether the condensing code is unrolled over the stages (else a loop).
     pub const UNROLLED: bool = true;
 }
@@ -2903,17 +2854,21 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
             }
         }
         let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
-        for j in 0..2usize {
-            for i in 0..1usize {
-                let v = j * 1usize + i;
-                self.moves[j][i] = ::mpc_runtime::Real::min(
-                    ::mpc_runtime::Real::max(self.ubar[v], self.qp.lb[v]),
-                    self.qp.ub[v],
-                );
-                bound_projection = ::mpc_runtime::Real::max(
-                    bound_projection,
-                    ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
-                );
+        {
+            let p = params.scalars();
+            for j in 0..2usize {
+                for i in 0..1usize {
+                    let v = j * 1usize + i;
+                    let (mut lo, mut hi) = (self.qp.lb[v], self.qp.ub[v]);
+                    self.moves[j][i] = ::mpc_runtime::Real::min(
+                        ::mpc_runtime::Real::max(self.ubar[v], lo),
+                        hi,
+                    );
+                    bound_projection = ::mpc_runtime::Real::max(
+                        bound_projection,
+                        ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
+                    );
+                }
             }
         }
         let projected = bound_projection != <T as ::mpc_runtime::Real>::ZERO || !true;

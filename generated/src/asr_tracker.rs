@@ -6838,17 +6838,45 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
             }
         }
         let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
-        for j in 0..2usize {
-            for i in 0..4usize {
-                let v = j * 4usize + i;
-                self.moves[j][i] = ::mpc_runtime::Real::min(
-                    ::mpc_runtime::Real::max(self.ubar[v], self.qp.lb[v]),
-                    self.qp.ub[v],
-                );
-                bound_projection = ::mpc_runtime::Real::max(
-                    bound_projection,
-                    ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
-                );
+        {
+            let p = params.scalars();
+            for j in 0..2usize {
+                for i in 0..4usize {
+                    let v = j * 4usize + i;
+                    let (mut lo, mut hi) = (self.qp.lb[v], self.qp.ub[v]);
+                    if j > 0 && i == 0usize {
+                        lo = ::mpc_runtime::Real::max(
+                            lo,
+                            self.moves[j - 1][i]
+                                + <T as ::mpc_runtime::Scalar>::constant(-0.5),
+                        );
+                        hi = ::mpc_runtime::Real::min(
+                            hi,
+                            self.moves[j - 1][i]
+                                + <T as ::mpc_runtime::Scalar>::constant(0.5),
+                        );
+                    }
+                    if j > 0 && i == 1usize {
+                        lo = ::mpc_runtime::Real::max(
+                            lo,
+                            self.moves[j - 1][i]
+                                + <T as ::mpc_runtime::Scalar>::constant(-0.5),
+                        );
+                        hi = ::mpc_runtime::Real::min(
+                            hi,
+                            self.moves[j - 1][i]
+                                + <T as ::mpc_runtime::Scalar>::constant(0.5),
+                        );
+                    }
+                    self.moves[j][i] = ::mpc_runtime::Real::min(
+                        ::mpc_runtime::Real::max(self.ubar[v], lo),
+                        hi,
+                    );
+                    bound_projection = ::mpc_runtime::Real::max(
+                        bound_projection,
+                        ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
+                    );
+                }
             }
         }
         let projected = bound_projection != <T as ::mpc_runtime::Real>::ZERO || !false;
@@ -22667,17 +22695,45 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
             }
         }
         let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
-        for j in 0..2usize {
-            for i in 0..4usize {
-                let v = j * 4usize + i;
-                self.moves[j][i] = ::mpc_runtime::Real::min(
-                    ::mpc_runtime::Real::max(self.ubar[v], self.qp.lb[v]),
-                    self.qp.ub[v],
-                );
-                bound_projection = ::mpc_runtime::Real::max(
-                    bound_projection,
-                    ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
-                );
+        {
+            let p = params.scalars();
+            for j in 0..2usize {
+                for i in 0..4usize {
+                    let v = j * 4usize + i;
+                    let (mut lo, mut hi) = (self.qp.lb[v], self.qp.ub[v]);
+                    if j > 0 && i == 0usize {
+                        lo = ::mpc_runtime::Real::max(
+                            lo,
+                            self.moves[j - 1][i]
+                                + <T as ::mpc_runtime::Scalar>::constant(-0.5),
+                        );
+                        hi = ::mpc_runtime::Real::min(
+                            hi,
+                            self.moves[j - 1][i]
+                                + <T as ::mpc_runtime::Scalar>::constant(0.5),
+                        );
+                    }
+                    if j > 0 && i == 1usize {
+                        lo = ::mpc_runtime::Real::max(
+                            lo,
+                            self.moves[j - 1][i]
+                                + <T as ::mpc_runtime::Scalar>::constant(-0.5),
+                        );
+                        hi = ::mpc_runtime::Real::min(
+                            hi,
+                            self.moves[j - 1][i]
+                                + <T as ::mpc_runtime::Scalar>::constant(0.5),
+                        );
+                    }
+                    self.moves[j][i] = ::mpc_runtime::Real::min(
+                        ::mpc_runtime::Real::max(self.ubar[v], lo),
+                        hi,
+                    );
+                    bound_projection = ::mpc_runtime::Real::max(
+                        bound_projection,
+                        ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
+                    );
+                }
             }
         }
         let projected = bound_projection != <T as ::mpc_runtime::Real>::ZERO || !false;

@@ -1377,17 +1377,21 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
             }
         }
         let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
-        for j in 0..4usize {
-            for i in 0..1usize {
-                let v = j * 1usize + i;
-                self.moves[j][i] = ::mpc_runtime::Real::min(
-                    ::mpc_runtime::Real::max(self.ubar[v], self.qp.lb[v]),
-                    self.qp.ub[v],
-                );
-                bound_projection = ::mpc_runtime::Real::max(
-                    bound_projection,
-                    ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
-                );
+        {
+            let p = params.scalars();
+            for j in 0..4usize {
+                for i in 0..1usize {
+                    let v = j * 1usize + i;
+                    let (mut lo, mut hi) = (self.qp.lb[v], self.qp.ub[v]);
+                    self.moves[j][i] = ::mpc_runtime::Real::min(
+                        ::mpc_runtime::Real::max(self.ubar[v], lo),
+                        hi,
+                    );
+                    bound_projection = ::mpc_runtime::Real::max(
+                        bound_projection,
+                        ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
+                    );
+                }
             }
         }
         let projected = bound_projection != <T as ::mpc_runtime::Real>::ZERO || !false;

@@ -245,94 +245,54 @@ impl ObstacleUnicycle {
         let t255: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t98;
         let t256: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t106;
         let t256_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t256;
-        let t257: S = t255 * t256_inv;
         let t258: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t107;
-        let t259: S = t257 * t258;
         let t260: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t110;
         let t260_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t260;
-        let t261: S = t259 * t260_inv;
-        let t262: S = t257 + t261;
         let t263: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t111;
-        let t264: S = t262 * t263;
-        let t265: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t264;
-        let t266: S = t117 * t265;
-        let t267: S = -t266;
-        let t268: S = t267 * t116_inv;
         let t269: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t100;
-        let t270: S = t269 * t256_inv;
-        let t271: S = t258 * t270;
-        let t272: S = t271 * t260_inv;
-        let t273: S = t270 + t272;
-        let t274: S = t263 * t273;
-        let t275: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t274;
-        let t276: S = t117 * t275;
-        let t277: S = -t276;
-        let t278: S = t277 * t116_inv;
-        let t279: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t257;
-        let t280: S = t257 * t279;
-        let t281: S = <S as ::mpc_runtime::Scalar>::constant(2.0) - t280;
-        let t282: S = t281 * t256_inv;
-        let t283: S = t258 * t282;
-        let t284: S = t280 + t283;
-        let t285: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t261;
-        let t286: S = t261 * t285;
-        let t287: S = t284 - t286;
-        let t288: S = t287 * t260_inv;
-        let t289: S = t282 + t288;
-        let t290: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t262;
-        let t291: S = t263 * t289;
-        let t292: S = t262 * t290;
-        let t293: S = t291 + t292;
-        let t294: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t293;
-        let t295: S = t265 * t268;
-        let t296: S = t117 * t294;
-        let t297: S = t295 + t296;
-        let t298: S = -t297;
-        let t299: S = t298 - t295;
-        let t300: S = t299 * t116_inv;
-        let t301: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t270;
-        let t307: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t272;
-        let t312: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t273;
-        let t317: S = t265 * t278;
-        let t321: S = t268 * t275;
-        let t324: S = t270 * t279;
-        let t325: S = -t324;
-        let t326: S = t325 * t256_inv;
-        let t327: S = t258 * t326;
-        let t328: S = t324 + t327;
-        let t329: S = t272 * t285;
-        let t330: S = t328 - t329;
-        let t331: S = t330 * t260_inv;
-        let t332: S = t326 + t331;
-        let t333: S = t273 * t290;
-        let t334: S = t263 * t332;
-        let t335: S = t333 + t334;
-        let t336: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t335;
-        let t337: S = t117 * t336;
-        let t338: S = t321 + t337;
-        let t339: S = -t338;
-        let t340: S = t339 - t317;
-        let t341: S = t340 * t116_inv;
-        let t342: S = t270 * t301;
-        let t343: S = <S as ::mpc_runtime::Scalar>::constant(2.0) - t342;
-        let t344: S = t343 * t256_inv;
-        let t345: S = t258 * t344;
-        let t346: S = t342 + t345;
-        let t347: S = t272 * t307;
-        let t348: S = t346 - t347;
-        let t349: S = t348 * t260_inv;
-        let t350: S = t344 + t349;
-        let t351: S = t273 * t312;
-        let t352: S = t263 * t350;
-        let t353: S = t351 + t352;
-        let t354: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t353;
-        let t355: S = t275 * t278;
-        let t356: S = t117 * t354;
-        let t357: S = t355 + t356;
-        let t358: S = -t357;
-        let t359: S = t358 - t355;
-        let t360: S = t359 * t116_inv;
-        (t117, [t268, t278], [t300, t341, t360])
+        let t279: S = t256_inv;
+        let t280: S = t258 * t279;
+        let t281: S = t280 * t260_inv;
+        let t282: S = t279 + t281;
+        let t283: S = t263 * t282;
+        let t284: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t283;
+        let t285: S = t117 * t284;
+        let t286: S = -t285;
+        let t287: S = t286 * t116_inv;
+        let t288: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t279;
+        let t294: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t281;
+        let t299: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t282;
+        let t331: S = t279 * t288;
+        let t332: S = -t331;
+        let t333: S = t332 * t256_inv;
+        let t334: S = t258 * t333;
+        let t335: S = t331 + t334;
+        let t336: S = t281 * t294;
+        let t337: S = t335 - t336;
+        let t338: S = t337 * t260_inv;
+        let t339: S = t333 + t338;
+        let t340: S = t282 * t299;
+        let t341: S = t263 * t339;
+        let t342: S = t340 + t341;
+        let t343: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t342;
+        let t344: S = t284 * t287;
+        let t345: S = t117 * t343;
+        let t346: S = t344 + t345;
+        let t347: S = -t346;
+        let t348: S = t347 - t344;
+        let t349: S = t348 * t116_inv;
+        let t350: S = t255 * t287;
+        let t351: S = t269 * t287;
+        let t352: S = ::mpc_runtime::Scalar::powi(t255, 2i32);
+        let t353: S = t349 * t352;
+        let t354: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t287;
+        let t355: S = t353 + t354;
+        let t401: S = t255 * t269;
+        let t402: S = t349 * t401;
+        let t403: S = ::mpc_runtime::Scalar::powi(t269, 2i32);
+        let t404: S = t349 * t403;
+        let t405: S = t354 + t404;
+        (t117, [t350, t351], [t355, t402, t405])
     }
     ///Penalty 0's value alone (what the objective sums).
     #[allow(unused_variables, clippy::all)]
@@ -395,31 +355,22 @@ impl ObstacleUnicycle {
         let t117: S = <S as ::mpc_runtime::Scalar>::constant(0.5) * t116_inv;
         let t255: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t98;
         let t256: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t106;
-        let t256_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t256;
-        let t257: S = t255 * t256_inv;
         let t258: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t107;
-        let t259: S = t257 * t258;
         let t260: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t110;
-        let t260_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t260;
-        let t261: S = t259 * t260_inv;
-        let t262: S = t257 + t261;
         let t263: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t111;
-        let t264: S = t262 * t263;
-        let t265: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t264;
-        let t266: S = t117 * t265;
-        let t267: S = -t266;
-        let t268: S = t267 * t116_inv;
         let t269: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t100;
-        let t270: S = t269 * t256_inv;
-        let t271: S = t258 * t270;
-        let t272: S = t271 * t260_inv;
-        let t273: S = t270 + t272;
-        let t274: S = t263 * t273;
-        let t275: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t274;
-        let t276: S = t117 * t275;
-        let t277: S = -t276;
-        let t278: S = t277 * t116_inv;
-        [t268, t278]
+        let t279: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t256;
+        let t280: S = t258 * t279;
+        let t281: S = t280 / t260;
+        let t282: S = t279 + t281;
+        let t283: S = t263 * t282;
+        let t284: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t283;
+        let t285: S = t117 * t284;
+        let t286: S = -t285;
+        let t287: S = t286 * t116_inv;
+        let t350: S = t255 * t287;
+        let t351: S = t269 * t287;
+        [t350, t351]
     }
     ///The declared continuous dynamics: `x' = f(x, u, p)`.
     #[allow(unused_variables, clippy::all)]
@@ -789,7 +740,7 @@ impl ObstacleUnicycle {
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
     /// derivatives, condensing) and one prediction, counted in the macro; an SQP
     /// iteration repeats it.
-    pub const GENERATED_OPERATIONS: usize = 8522usize;
+    pub const GENERATED_OPERATIONS: usize = 7922usize;
     /// Whether the condensing code is unrolled over the stages (else a loop).
     pub const UNROLLED: bool = true;
 }
@@ -5389,17 +5340,21 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
             }
         }
         let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
-        for j in 0..3usize {
-            for i in 0..2usize {
-                let v = j * 2usize + i;
-                self.moves[j][i] = ::mpc_runtime::Real::min(
-                    ::mpc_runtime::Real::max(self.ubar[v], self.qp.lb[v]),
-                    self.qp.ub[v],
-                );
-                bound_projection = ::mpc_runtime::Real::max(
-                    bound_projection,
-                    ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
-                );
+        {
+            let p = params.scalars();
+            for j in 0..3usize {
+                for i in 0..2usize {
+                    let v = j * 2usize + i;
+                    let (mut lo, mut hi) = (self.qp.lb[v], self.qp.ub[v]);
+                    self.moves[j][i] = ::mpc_runtime::Real::min(
+                        ::mpc_runtime::Real::max(self.ubar[v], lo),
+                        hi,
+                    );
+                    bound_projection = ::mpc_runtime::Real::max(
+                        bound_projection,
+                        ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
+                    );
+                }
             }
         }
         let projected = bound_projection != <T as ::mpc_runtime::Real>::ZERO || !true;
@@ -5784,94 +5739,54 @@ impl ObstacleUnicycleExact {
         let t255: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t98;
         let t256: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t106;
         let t256_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t256;
-        let t257: S = t255 * t256_inv;
         let t258: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t107;
-        let t259: S = t257 * t258;
         let t260: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t110;
         let t260_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t260;
-        let t261: S = t259 * t260_inv;
-        let t262: S = t257 + t261;
         let t263: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t111;
-        let t264: S = t262 * t263;
-        let t265: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t264;
-        let t266: S = t117 * t265;
-        let t267: S = -t266;
-        let t268: S = t267 * t116_inv;
         let t269: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t100;
-        let t270: S = t269 * t256_inv;
-        let t271: S = t258 * t270;
-        let t272: S = t271 * t260_inv;
-        let t273: S = t270 + t272;
-        let t274: S = t263 * t273;
-        let t275: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t274;
-        let t276: S = t117 * t275;
-        let t277: S = -t276;
-        let t278: S = t277 * t116_inv;
-        let t477: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t257;
-        let t478: S = t257 * t477;
-        let t479: S = <S as ::mpc_runtime::Scalar>::constant(2.0) - t478;
-        let t480: S = t479 * t256_inv;
-        let t481: S = t258 * t480;
-        let t482: S = t478 + t481;
-        let t483: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t261;
-        let t484: S = t261 * t483;
-        let t485: S = t482 - t484;
-        let t486: S = t485 * t260_inv;
-        let t487: S = t480 + t486;
-        let t488: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t262;
-        let t489: S = t263 * t487;
-        let t490: S = t262 * t488;
-        let t491: S = t489 + t490;
-        let t492: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t491;
-        let t493: S = t265 * t268;
-        let t494: S = t117 * t492;
-        let t495: S = t493 + t494;
-        let t496: S = -t495;
-        let t497: S = t496 - t493;
-        let t498: S = t497 * t116_inv;
-        let t499: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t270;
-        let t505: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t272;
-        let t510: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t273;
-        let t515: S = t265 * t278;
-        let t519: S = t268 * t275;
-        let t522: S = t270 * t477;
-        let t523: S = -t522;
-        let t524: S = t523 * t256_inv;
-        let t525: S = t258 * t524;
-        let t526: S = t522 + t525;
-        let t527: S = t272 * t483;
-        let t528: S = t526 - t527;
-        let t529: S = t528 * t260_inv;
-        let t530: S = t524 + t529;
-        let t531: S = t273 * t488;
-        let t532: S = t263 * t530;
-        let t533: S = t531 + t532;
-        let t534: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t533;
-        let t535: S = t117 * t534;
-        let t536: S = t519 + t535;
-        let t537: S = -t536;
-        let t538: S = t537 - t515;
-        let t539: S = t538 * t116_inv;
-        let t540: S = t270 * t499;
-        let t541: S = <S as ::mpc_runtime::Scalar>::constant(2.0) - t540;
-        let t542: S = t541 * t256_inv;
-        let t543: S = t258 * t542;
-        let t544: S = t540 + t543;
-        let t545: S = t272 * t505;
-        let t546: S = t544 - t545;
-        let t547: S = t546 * t260_inv;
-        let t548: S = t542 + t547;
-        let t549: S = t273 * t510;
-        let t550: S = t263 * t548;
-        let t551: S = t549 + t550;
-        let t552: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t551;
-        let t553: S = t275 * t278;
-        let t554: S = t117 * t552;
-        let t555: S = t553 + t554;
-        let t556: S = -t555;
-        let t557: S = t556 - t553;
-        let t558: S = t557 * t116_inv;
-        (t117, [t268, t278], [t498, t539, t558])
+        let t477: S = t256_inv;
+        let t478: S = t258 * t477;
+        let t479: S = t478 * t260_inv;
+        let t480: S = t477 + t479;
+        let t481: S = t263 * t480;
+        let t482: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t481;
+        let t483: S = t117 * t482;
+        let t484: S = -t483;
+        let t485: S = t484 * t116_inv;
+        let t486: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t477;
+        let t492: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t479;
+        let t497: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t480;
+        let t529: S = t477 * t486;
+        let t530: S = -t529;
+        let t531: S = t530 * t256_inv;
+        let t532: S = t258 * t531;
+        let t533: S = t529 + t532;
+        let t534: S = t479 * t492;
+        let t535: S = t533 - t534;
+        let t536: S = t535 * t260_inv;
+        let t537: S = t531 + t536;
+        let t538: S = t480 * t497;
+        let t539: S = t263 * t537;
+        let t540: S = t538 + t539;
+        let t541: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t540;
+        let t542: S = t482 * t485;
+        let t543: S = t117 * t541;
+        let t544: S = t542 + t543;
+        let t545: S = -t544;
+        let t546: S = t545 - t542;
+        let t547: S = t546 * t116_inv;
+        let t548: S = t255 * t485;
+        let t549: S = t269 * t485;
+        let t550: S = ::mpc_runtime::Scalar::powi(t255, 2i32);
+        let t551: S = t547 * t550;
+        let t552: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t485;
+        let t553: S = t551 + t552;
+        let t599: S = t255 * t269;
+        let t600: S = t547 * t599;
+        let t601: S = ::mpc_runtime::Scalar::powi(t269, 2i32);
+        let t602: S = t547 * t601;
+        let t603: S = t552 + t602;
+        (t117, [t548, t549], [t553, t600, t603])
     }
     ///Penalty 0's value alone (what the objective sums).
     #[allow(unused_variables, clippy::all)]
@@ -5934,31 +5849,22 @@ impl ObstacleUnicycleExact {
         let t117: S = <S as ::mpc_runtime::Scalar>::constant(0.5) * t116_inv;
         let t255: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t98;
         let t256: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t106;
-        let t256_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t256;
-        let t257: S = t255 * t256_inv;
         let t258: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t107;
-        let t259: S = t257 * t258;
         let t260: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t110;
-        let t260_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t260;
-        let t261: S = t259 * t260_inv;
-        let t262: S = t257 + t261;
         let t263: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t111;
-        let t264: S = t262 * t263;
-        let t265: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t264;
-        let t266: S = t117 * t265;
-        let t267: S = -t266;
-        let t268: S = t267 * t116_inv;
         let t269: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t100;
-        let t270: S = t269 * t256_inv;
-        let t271: S = t258 * t270;
-        let t272: S = t271 * t260_inv;
-        let t273: S = t270 + t272;
-        let t274: S = t263 * t273;
-        let t275: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t274;
-        let t276: S = t117 * t275;
-        let t277: S = -t276;
-        let t278: S = t277 * t116_inv;
-        [t268, t278]
+        let t477: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t256;
+        let t478: S = t258 * t477;
+        let t479: S = t478 / t260;
+        let t480: S = t477 + t479;
+        let t481: S = t263 * t480;
+        let t482: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t481;
+        let t483: S = t117 * t482;
+        let t484: S = -t483;
+        let t485: S = t484 * t116_inv;
+        let t548: S = t255 * t485;
+        let t549: S = t269 * t485;
+        [t548, t549]
     }
     ///The declared continuous dynamics: `x' = f(x, u, p)`.
     #[allow(unused_variables, clippy::all)]
@@ -6481,7 +6387,7 @@ impl ObstacleUnicycleExact {
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
     /// derivatives, condensing) and one prediction, counted in the macro; an SQP
     /// iteration repeats it.
-    pub const GENERATED_OPERATIONS: usize = 17804usize;
+    pub const GENERATED_OPERATIONS: usize = 17204usize;
     /// Whether the condensing code is unrolled over the stages (else a loop).
     pub const UNROLLED: bool = false;
 }
@@ -9178,17 +9084,21 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
             }
         }
         let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
-        for j in 0..3usize {
-            for i in 0..2usize {
-                let v = j * 2usize + i;
-                self.moves[j][i] = ::mpc_runtime::Real::min(
-                    ::mpc_runtime::Real::max(self.ubar[v], self.qp.lb[v]),
-                    self.qp.ub[v],
-                );
-                bound_projection = ::mpc_runtime::Real::max(
-                    bound_projection,
-                    ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
-                );
+        {
+            let p = params.scalars();
+            for j in 0..3usize {
+                for i in 0..2usize {
+                    let v = j * 2usize + i;
+                    let (mut lo, mut hi) = (self.qp.lb[v], self.qp.ub[v]);
+                    self.moves[j][i] = ::mpc_runtime::Real::min(
+                        ::mpc_runtime::Real::max(self.ubar[v], lo),
+                        hi,
+                    );
+                    bound_projection = ::mpc_runtime::Real::max(
+                        bound_projection,
+                        ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
+                    );
+                }
             }
         }
         let projected = bound_projection != <T as ::mpc_runtime::Real>::ZERO || !true;

@@ -4985,17 +4985,21 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
             }
         }
         let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
-        for j in 0..3usize {
-            for i in 0..2usize {
-                let v = j * 2usize + i;
-                self.moves[j][i] = ::mpc_runtime::Real::min(
-                    ::mpc_runtime::Real::max(self.ubar[v], self.qp.lb[v]),
-                    self.qp.ub[v],
-                );
-                bound_projection = ::mpc_runtime::Real::max(
-                    bound_projection,
-                    ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
-                );
+        {
+            let p = params.scalars();
+            for j in 0..3usize {
+                for i in 0..2usize {
+                    let v = j * 2usize + i;
+                    let (mut lo, mut hi) = (self.qp.lb[v], self.qp.ub[v]);
+                    self.moves[j][i] = ::mpc_runtime::Real::min(
+                        ::mpc_runtime::Real::max(self.ubar[v], lo),
+                        hi,
+                    );
+                    bound_projection = ::mpc_runtime::Real::max(
+                        bound_projection,
+                        ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
+                    );
+                }
             }
         }
         let projected = bound_projection != <T as ::mpc_runtime::Real>::ZERO || !false;

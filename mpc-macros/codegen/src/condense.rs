@@ -285,17 +285,36 @@ impl Jacobians {
                 let args: Vec<usize> = (0..ns)
                     .filter(|i| g.as_constant(all[*i]) != Some(0.0))
                     .collect();
-                let grad: Vec<Id> = args.iter().map(|i| all[*i]).collect();
-                let mut hess = Vec::new();
-                for (a, ga) in grad.iter().enumerate() {
-                    let row = g
-                        .jacobian(
-                            &[*ga],
-                            &args.iter().map(|i| lowered.states[*i]).collect::<Vec<_>>(),
-                        )
-                        .remove(0);
-                    hess.extend_from_slice(&row[..=a]);
-                }
+                let arg_nodes: Vec<Id> = args.iter().map(|i| lowered.states[*i]).collect();
+                let (grad, hess) = match g.dominator(*value, &arg_nodes) {
+                    // phi = f(u): grad = f' grad u, Hess = f'' grad u grad u' + f' Hess u.
+                    Some(u) => {
+                        let f1 = g.derivative(&[*value], u)[0];
+                        let f2 = g.derivative(&[f1], u)[0];
+                        let du = g.jacobian(&[u], &arg_nodes).remove(0);
+                        let grad: Vec<Id> = du.iter().map(|d| g.mul(f1, *d)).collect();
+                        let mut hess = Vec::new();
+                        for a in 0..du.len() {
+                            let d2u = g.jacobian(&[du[a]], &arg_nodes[..=a]).remove(0);
+                            for (b, d2) in d2u.iter().enumerate() {
+                                let outer = g.mul(du[a], du[b]);
+                                let outer = g.mul(f2, outer);
+                                let inner = g.mul(f1, *d2);
+                                hess.push(g.add(outer, inner));
+                            }
+                        }
+                        (grad, hess)
+                    }
+                    None => {
+                        let grad: Vec<Id> = args.iter().map(|i| all[*i]).collect();
+                        let mut hess = Vec::new();
+                        for (a, ga) in grad.iter().enumerate() {
+                            let row = g.jacobian(&[*ga], &arg_nodes).remove(0);
+                            hess.extend_from_slice(&row[..=a]);
+                        }
+                        (grad, hess)
+                    }
+                };
                 PenaltyDerivatives {
                     value: *value,
                     args,

@@ -5,7 +5,7 @@
 use proc_macro2::{Literal, TokenStream};
 use quote::{format_ident, quote};
 
-use crate::symbolic::{Binary, Graph, Id, Node, Unary};
+use crate::symbolic::{Binary, Graph, Id, Node, Unary, children};
 
 /// Code computing some nodes of a graph.
 pub struct StraightLine {
@@ -89,7 +89,7 @@ pub fn straight_line(
                 }
             }
             Node::Binary(op, a, b) => {
-                let nb = b;
+                let (na, nb) = (a, b);
                 let (a, b) = (arg(a), arg(b));
                 match op {
                     Binary::Add => quote!(#a + #b),
@@ -97,7 +97,11 @@ pub fn straight_line(
                     Binary::Mul => quote!(#a * #b),
                     Binary::Div if reciprocal(nb) => {
                         let rb = r(nb);
-                        quote!(#a * #rb)
+                        if g.as_constant(na) == Some(1.0) {
+                            quote!(#rb)
+                        } else {
+                            quote!(#a * #rb)
+                        }
                     }
                     Binary::Div => quote!(#a / #b),
                     Binary::Atan2 => quote!(#scalar::atan2(#a, #b)),
@@ -141,12 +145,3 @@ pub fn straight_line(
 }
 
 use quote::ToTokens;
-
-fn children(node: Node) -> Vec<Id> {
-    match node {
-        Node::Const(_) | Node::Input(_) => Vec::new(),
-        Node::Unary(_, a) | Node::Powi(a, _) => vec![a],
-        Node::Binary(_, a, b) => vec![a, b],
-        Node::Select { a, b, then, other } => vec![a, b, then, other],
-    }
-}

@@ -908,6 +908,23 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
         });
     }
 
+    // The increment limits from the previous move (the first move's are in its box).
+    let increment_window: TokenStream = layout
+        .rate
+        .iter()
+        .map(|(r, lo, hi)| {
+            let lo =
+                limit_expr(lo).map(|l| quote!(lo = #real::max(lo, self.moves[j - 1][i] + #l);));
+            let hi =
+                limit_expr(hi).map(|h| quote!(hi = #real::min(hi, self.moves[j - 1][i] + #h);));
+            quote! {
+                if j > 0 && i == #r {
+                    #lo
+                    #hi
+                }
+            }
+        })
+        .collect();
     let state = type_name(model, "State");
     let input = type_name(model, "Input");
     let params = type_name(model, "Params");
@@ -1384,14 +1401,20 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                         return Err(SolveError::ModelNonFinite);
                     }
                 }
-                // Onto the hard bounds, which the QP holds to its tolerance: so that every
-                // input is within them exactly.
+                // Onto the hard bounds, which the QP holds to its tolerance (and an answer at
+                // its iteration cap may miss in its rows): so that every input is within its
+                // box and every increment within its limits exactly, move by move.
                 let mut bound_projection = #zero;
-                for j in 0..#nc {
-                    for i in 0..#nu {
-                        let v = j * #nu + i;
-                        self.moves[j][i] = #real::min(#real::max(self.ubar[v], self.qp.lb[v]), self.qp.ub[v]);
-                        bound_projection = #real::max(bound_projection, #real::abs(self.moves[j][i] - self.ubar[v]));
+                {
+                    let p = params.scalars();
+                    for j in 0..#nc {
+                        for i in 0..#nu {
+                            let v = j * #nu + i;
+                            let (mut lo, mut hi) = (self.qp.lb[v], self.qp.ub[v]);
+                            #increment_window
+                            self.moves[j][i] = #real::min(#real::max(self.ubar[v], lo), hi);
+                            bound_projection = #real::max(bound_projection, #real::abs(self.moves[j][i] - self.ubar[v]));
+                        }
                     }
                 }
                 // The linearisation's trajectory and objective are the answer's, unless the

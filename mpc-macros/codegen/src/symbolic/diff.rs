@@ -8,7 +8,9 @@
 use super::{Binary, Graph, Id, Node, Unary};
 
 impl Graph {
-    /// `d f / d input` for each `f` in `outputs`.
+    /// `d f / d input` for each `f` in `outputs`. `input` may be any node: the derivative
+    /// is then through it alone (the nodes below it count as constants), which is the
+    /// derivative in it where it dominates the outputs (see [`Graph::dominator`]).
     pub fn derivative(&mut self, outputs: &[Id], input: Id) -> Vec<Id> {
         let last = outputs.iter().map(|id| id.index() + 1).max().unwrap_or(0);
         let zero = self.constant(0.0);
@@ -16,6 +18,10 @@ impl Graph {
         let mut d: Vec<Id> = Vec::with_capacity(last);
         for i in 0..last {
             let id = Id(i as u32);
+            if id == input {
+                d.push(one);
+                continue;
+            }
             let di = match self.node(id) {
                 Node::Const(_) => zero,
                 Node::Input(_) => {
@@ -59,6 +65,45 @@ impl Graph {
             d.push(di);
         }
         outputs.iter().map(|id| d[id.index()]).collect()
+    }
+
+    /// The lowest node other than `inputs` and `output` through which `output` depends on
+    /// all of `inputs` (every path from an input to the output passes through it), if any.
+    /// Where one exists, `output = f(u)` with `u` a scalar function of the inputs, and its
+    /// derivatives are the chain rule's `f'(u) grad u` and `f''(u) grad u grad u' + f'(u)
+    /// Hess u`: the univariate outer part is differentiated once, not once per input (an
+    /// obstacle's clearance penalty is a function of the squared distance).
+    pub fn dominator(&self, output: Id, inputs: &[Id]) -> Option<Id> {
+        let last = output.index() + 1;
+        // The nodes the output depends on, and which of them depend on the inputs.
+        let mut cone = vec![false; last];
+        cone[output.index()] = true;
+        for i in (0..last).rev() {
+            if cone[i] {
+                for c in super::children(self.node(Id(i as u32))) {
+                    cone[c.index()] = true;
+                }
+            }
+        }
+        let depends = |cut: Option<usize>| {
+            let mut dep = vec![false; last];
+            for i in 0..last {
+                if !cone[i] || Some(i) == cut {
+                    continue;
+                }
+                let id = Id(i as u32);
+                dep[i] = inputs.contains(&id)
+                    || super::children(self.node(id))
+                        .iter()
+                        .any(|c| dep[c.index()]);
+            }
+            dep
+        };
+        let dep = depends(None);
+        (0..output.index())
+            .filter(|i| dep[*i] && !inputs.contains(&Id(*i as u32)))
+            .find(|i| !depends(Some(*i))[output.index()])
+            .map(|i| Id(i as u32))
     }
 
     /// The Jacobian `d outputs / d inputs`, row `i` for output `i`.

@@ -326,3 +326,13 @@ impl Graph {
         self.mul(c, a)
     }
 }
+
+/// The nodes `node` reads.
+pub fn children(node: Node) -> Vec<Id> {
+    match node {
+        Node::Const(_) | Node::Input(_) => Vec::new(),
+        Node::Unary(_, a) | Node::Powi(a, _) => vec![a],
+        Node::Binary(_, a, b) => vec![a, b],
+        Node::Select { a, b, then, other } => vec![a, b, then, other],
+    }
+}
