@@ -240,21 +240,21 @@ impl AsrReplanner {
         let t21: S = e[0usize];
         let t22: S = e[1usize];
         let t23: S = e[2usize];
-        let t24: S = ::mpc_runtime::Scalar::powi(t4, 2i32);
+        let t24: S = t4 * t4;
         let t25: S = t5 * t24;
         let t26: S = t0 - t21;
-        let t27: S = ::mpc_runtime::Scalar::powi(t26, 2i32);
+        let t27: S = t26 * t26;
         let t28: S = t1 - t22;
-        let t29: S = ::mpc_runtime::Scalar::powi(t28, 2i32);
+        let t29: S = t28 * t28;
         let t30: S = t27 + t29;
         let t33: S = t30 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
         let t34: S = ::mpc_runtime::Scalar::sqrt(t33);
         let t35: S = t34 - t23;
-        let t36: S = ::mpc_runtime::Scalar::powi(t35, 2i32);
+        let t36: S = t35 * t35;
         let t37: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t36;
         let t38: S = ::mpc_runtime::Scalar::sqrt(t37);
         let t39: S = t35 + t38;
-        let t40: S = ::mpc_runtime::Scalar::powi(t39, 2i32);
+        let t40: S = t39 * t39;
         let t43: S = t40 * <S as ::mpc_runtime::Scalar>::constant(0.25);
         let t44: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t43;
         let t44_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t44;
@@ -300,13 +300,13 @@ impl AsrReplanner {
         let t150: S = t149 * t44_inv;
         let t151: S = t53 * t88;
         let t152: S = t67 * t88;
-        let t153: S = ::mpc_runtime::Scalar::powi(t53, 2i32);
+        let t153: S = t53 * t53;
         let t154: S = t150 * t153;
         let t155: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t88;
         let t156: S = t154 + t155;
         let t202: S = t53 * t67;
         let t203: S = t150 * t202;
-        let t204: S = ::mpc_runtime::Scalar::powi(t67, 2i32);
+        let t204: S = t67 * t67;
         let t205: S = t150 * t204;
         let t206: S = t155 + t205;
         (t45, [t151, t152], [t156, t203, t206])
@@ -325,33 +325,33 @@ impl AsrReplanner {
         let t21: S = e[0usize];
         let t22: S = e[1usize];
         let t23: S = e[2usize];
-        let t24: S = ::mpc_runtime::Scalar::powi(t4, 2i32);
+        let t24: S = t4 * t4;
         let t25: S = t5 * t24;
         let t26: S = t0 - t21;
-        let t27: S = ::mpc_runtime::Scalar::powi(t26, 2i32);
+        let t27: S = t26 * t26;
         let t28: S = t1 - t22;
-        let t29: S = ::mpc_runtime::Scalar::powi(t28, 2i32);
+        let t29: S = t28 * t28;
         let t30: S = t27 + t29;
         let t33: S = t30 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
         let t34: S = ::mpc_runtime::Scalar::sqrt(t33);
         let t35: S = t34 - t23;
-        let t36: S = ::mpc_runtime::Scalar::powi(t35, 2i32);
+        let t36: S = t35 * t35;
         let t37: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t36;
         let t38: S = ::mpc_runtime::Scalar::sqrt(t37);
         let t39: S = t35 + t38;
-        let t40: S = ::mpc_runtime::Scalar::powi(t39, 2i32);
+        let t40: S = t39 * t39;
         let t43: S = t40 * <S as ::mpc_runtime::Scalar>::constant(0.25);
         let t44: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t43;
         let t45: S = t25 / t44;
         t45
     }
-    ///Penalty 0's gradient alone (what the objective's gradient sums).
+    ///Penalty 0's value and gradient (what the objective's gradient sums), without its Hessian.
     #[allow(unused_variables, clippy::all)]
     pub fn penalty0_gradient<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 4usize],
         e: &[S; 3usize],
-    ) -> [S; 2usize] {
+    ) -> (S, [S; 2usize]) {
         let t0: S = x[0usize];
         let t1: S = x[1usize];
         let t4: S = p[0usize];
@@ -359,21 +359,21 @@ impl AsrReplanner {
         let t21: S = e[0usize];
         let t22: S = e[1usize];
         let t23: S = e[2usize];
-        let t24: S = ::mpc_runtime::Scalar::powi(t4, 2i32);
+        let t24: S = t4 * t4;
         let t25: S = t5 * t24;
         let t26: S = t0 - t21;
-        let t27: S = ::mpc_runtime::Scalar::powi(t26, 2i32);
+        let t27: S = t26 * t26;
         let t28: S = t1 - t22;
-        let t29: S = ::mpc_runtime::Scalar::powi(t28, 2i32);
+        let t29: S = t28 * t28;
         let t30: S = t27 + t29;
         let t33: S = t30 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
         let t34: S = ::mpc_runtime::Scalar::sqrt(t33);
         let t35: S = t34 - t23;
-        let t36: S = ::mpc_runtime::Scalar::powi(t35, 2i32);
+        let t36: S = t35 * t35;
         let t37: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t36;
         let t38: S = ::mpc_runtime::Scalar::sqrt(t37);
         let t39: S = t35 + t38;
-        let t40: S = ::mpc_runtime::Scalar::powi(t39, 2i32);
+        let t40: S = t39 * t39;
         let t43: S = t40 * <S as ::mpc_runtime::Scalar>::constant(0.25);
         let t44: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t43;
         let t44_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t44;
@@ -395,7 +395,7 @@ impl AsrReplanner {
         let t88: S = t87 * t44_inv;
         let t151: S = t53 * t88;
         let t152: S = t67 * t88;
-        [t151, t152]
+        (t45, [t151, t152])
     }
     ///The declared continuous dynamics: `x' = f(x, u, p)`.
     #[allow(unused_variables, clippy::all)]
@@ -628,6 +628,25 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
     /// The QP of the last linearisation (the tests compare it with the witness's).
     pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 2usize, 0usize> {
         &self.qp
+    }
+    /// The QP a solve would build at `moves`: the model linearised and condensed along
+    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+    /// at the iterate before its answer when it stopped on the gradient alone).
+    /// Changes the linearisation, not the moves or the warm start.
+    pub fn qp_at(
+        &mut self,
+        state: &AsrReplannerState<T>,
+        moves: &[[T; 1usize]; 2usize],
+        reference: &AsrReplannerReference<T>,
+        params: &AsrReplannerParams<T>,
+    ) -> Result<
+        &::mpc_runtime::qp::QpProblem<T, 2usize, 0usize>,
+        ::mpc_runtime::mpc::SolveError,
+    > {
+        Self::check(state, reference, params)?;
+        self.ubar.copy_from_slice(moves.as_flattened());
+        self.linearize_at(state, reference, params)?;
+        Ok(&self.qp)
     }
     /// `Err` for a non-finite argument.
     fn check(
@@ -2483,16 +2502,28 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
         y_rows: &[T; 0usize],
     ) -> T {
         let hz = self.qp.hessian_times(z);
+        let grad: [T; 2usize] = ::core::array::from_fn(|i| hz[i] + self.qp.g[i]);
+        self.kkt_residual_with(&grad, z, y_bounds, y_rows)
+    }
+    /// [`Self::kkt_residual`] with the objective's gradient `grad` at `z` given.
+    #[allow(clippy::all)]
+    fn kkt_residual_with(
+        &self,
+        grad: &[T; 2usize],
+        z: &[T; 2usize],
+        y_bounds: &[T; 2usize],
+        y_rows: &[T; 0usize],
+    ) -> T {
         let mut grad_norm = <T as ::mpc_runtime::Real>::ONE;
         let mut stat = <T as ::mpc_runtime::Real>::ZERO;
         let mut compl = <T as ::mpc_runtime::Real>::ZERO;
         let mut primal = <T as ::mpc_runtime::Real>::ZERO;
         let mut residual: [T; 2usize] = ::core::array::from_fn(|i| {
-            hz[i] + self.qp.g[i] + y_bounds[i]
+            grad[i] + y_bounds[i]
         });
         self.qp.add_rows_transpose_times(y_rows, &mut residual);
         for i in 0..2usize {
-            let gi = hz[i] + self.qp.g[i];
+            let gi = grad[i];
             grad_norm = ::mpc_runtime::Real::max(
                 grad_norm,
                 ::mpc_runtime::Real::abs(gi),
@@ -2617,12 +2648,25 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
         params: &AsrReplannerParams<T>,
     ) -> Result<[T; 2usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
+        self.value_and_gradient(state, moves, reference, params).map(|(_, g)| g)
+    }
+    /// [`Self::objective`] and [`Self::objective_gradient`] in one pass (the
+    /// arguments checked by the caller).
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    fn value_and_gradient(
+        &mut self,
+        state: &AsrReplannerState<T>,
+        moves: &[[T; 1usize]; 2usize],
+        reference: &AsrReplannerReference<T>,
+        params: &AsrReplannerParams<T>,
+    ) -> Result<(T, [T; 2usize]), ::mpc_runtime::mpc::SolveError> {
         let finite = |v: &[T]| {
             v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
         };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
         let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..15usize {
@@ -2633,13 +2677,21 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
             );
             self.jac[k] = jac;
             let (obs, obs_jac) = AsrReplanner::observe(&next, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            let e = obs[1usize] - reference.track[k][1usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            let e = obs[2usize] - reference.track[k][2usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(0.5) * e * e;
+            if k + 1 == 15usize {}
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
             for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
-                let grad = AsrReplanner::penalty0_gradient(&next, &p, &e);
+                let (value, grad) = AsrReplanner::penalty0_gradient(&next, &p, &e);
+                cost += value;
                 for i in 0..2usize {
                     g[i] += grad[i];
                 }
@@ -2740,10 +2792,18 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
                         * (moves[j][0usize] - previous);
             }
         }
+        for j in 0..2usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+        }
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
-        Ok(grad)
+        Ok((cost, grad))
     }
     ///Solves one step: runs up to 50 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (the exact Hessian of the objective in the moves, the model's curvature carried by second-order sensitivities, its eigenvalues floored so the QP stays convex), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
     #[allow(clippy::all, unused_variables, unused_mut)]
@@ -2821,6 +2881,46 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
                 trial_merit <= merit - T::from_f64(1e-4) * alpha * predicted
                     || predicted <= small
             };
+            let step_size = (0..2usize)
+                .fold(
+                    <T as ::mpc_runtime::Real>::ZERO,
+                    |m, c| ::mpc_runtime::Real::max(
+                        m,
+                        ::mpc_runtime::Real::abs(self.z[c] - start[c]),
+                    ),
+                );
+            let scale = (0..2usize)
+                .fold(
+                    <T as ::mpc_runtime::Real>::ONE,
+                    |m, c| ::mpc_runtime::Real::max(
+                        m,
+                        ::mpc_runtime::Real::abs(start[c]),
+                    ),
+                );
+            if step_size <= <T as ::mpc_runtime::Scalar>::constant(0.01) * scale {
+                let trial: [T; 2usize] = ::core::array::from_fn(|c| self.z[c]);
+                if let Ok((f, grad)) = self
+                    .value_and_gradient(state, &to_moves(&trial), reference, params)
+                {
+                    if enough(f, <T as ::mpc_runtime::Real>::ONE) {
+                        let r = self
+                            .kkt_residual_with(
+                                &grad,
+                                &trial,
+                                &self.y_bounds,
+                                &self.y_rows,
+                            );
+                        if r <= <T as ::mpc_runtime::Scalar>::constant(0.00000001) {
+                            self.ubar = trial;
+                            merit = f;
+                            step_length = <T as ::mpc_runtime::Real>::ONE;
+                            kkt = r;
+                            converged = true;
+                            break;
+                        }
+                    }
+                }
+            }
             let mut alpha = <T as ::mpc_runtime::Real>::ONE;
             let mut trial: [T; 2usize] = ::core::array::from_fn(|c| self.z[c]);
             self.ubar = trial;

@@ -2602,6 +2602,25 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
     pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 48usize, 45usize> {
         &self.qp
     }
+    /// The QP a solve would build at `moves`: the model linearised and condensed along
+    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+    /// at the iterate before its answer when it stopped on the gradient alone).
+    /// Changes the linearisation, not the moves or the warm start.
+    pub fn qp_at(
+        &mut self,
+        state: &MassSpringState<T>,
+        moves: &[[T; 1usize]; 3usize],
+        reference: &MassSpringReference<T>,
+        params: &MassSpringParams<T>,
+    ) -> Result<
+        &::mpc_runtime::qp::QpProblem<T, 48usize, 45usize>,
+        ::mpc_runtime::mpc::SolveError,
+    > {
+        Self::check(state, reference, params)?;
+        self.ubar.copy_from_slice(moves.as_flattened());
+        self.linearize_at(state, reference, params)?;
+        Ok(&self.qp)
+    }
     /// `Err` for a non-finite argument.
     fn check(
         state: &MassSpringState<T>,
@@ -3273,16 +3292,28 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
         y_rows: &[T; 45usize],
     ) -> T {
         let hz = self.qp.hessian_times(z);
+        let grad: [T; 48usize] = ::core::array::from_fn(|i| hz[i] + self.qp.g[i]);
+        self.kkt_residual_with(&grad, z, y_bounds, y_rows)
+    }
+    /// [`Self::kkt_residual`] with the objective's gradient `grad` at `z` given.
+    #[allow(clippy::all)]
+    fn kkt_residual_with(
+        &self,
+        grad: &[T; 48usize],
+        z: &[T; 48usize],
+        y_bounds: &[T; 48usize],
+        y_rows: &[T; 45usize],
+    ) -> T {
         let mut grad_norm = <T as ::mpc_runtime::Real>::ONE;
         let mut stat = <T as ::mpc_runtime::Real>::ZERO;
         let mut compl = <T as ::mpc_runtime::Real>::ZERO;
         let mut primal = <T as ::mpc_runtime::Real>::ZERO;
         let mut residual: [T; 48usize] = ::core::array::from_fn(|i| {
-            hz[i] + self.qp.g[i] + y_bounds[i]
+            grad[i] + y_bounds[i]
         });
         self.qp.add_rows_transpose_times(y_rows, &mut residual);
         for i in 0..48usize {
-            let gi = hz[i] + self.qp.g[i];
+            let gi = grad[i];
             grad_norm = ::mpc_runtime::Real::max(
                 grad_norm,
                 ::mpc_runtime::Real::abs(gi),
@@ -3418,12 +3449,25 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
         params: &MassSpringParams<T>,
     ) -> Result<[T; 3usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
+        self.value_and_gradient(state, moves, reference, params).map(|(_, g)| g)
+    }
+    /// [`Self::objective`] and [`Self::objective_gradient`] in one pass (the
+    /// arguments checked by the caller).
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    fn value_and_gradient(
+        &mut self,
+        state: &MassSpringState<T>,
+        moves: &[[T; 1usize]; 3usize],
+        reference: &MassSpringReference<T>,
+        params: &MassSpringParams<T>,
+    ) -> Result<(T, [T; 3usize]), ::mpc_runtime::mpc::SolveError> {
         let finite = |v: &[T]| {
             v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
         };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
         let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..15usize {
@@ -3434,6 +3478,27 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
             );
             self.jac[k] = jac;
             let (obs, obs_jac) = MassSpring::observe(&next, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            let v = -p[1usize] - obs[1usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+            }
+            let v = obs[1usize] - p[1usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+            }
+            let v = obs[2usize] - <T as ::mpc_runtime::Scalar>::constant(1.5);
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(50.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(0.5) * v * v;
+            }
+            if k + 1 == 15usize {}
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
             self.obs[k] = obs;
@@ -3533,10 +3598,18 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
                         * (moves[j][0usize] - previous);
             }
         }
+        for j in 0..3usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.05) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.01) * d * d;
+        }
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
-        Ok(grad)
+        Ok((cost, grad))
     }
     ///Solves one step: solves the QP of the linear model exactly. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
     #[allow(clippy::all, unused_variables, unused_mut)]

@@ -5435,6 +5435,25 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
     pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 64usize, 60usize> {
         &self.qp
     }
+    /// The QP a solve would build at `moves`: the model linearised and condensed along
+    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+    /// at the iterate before its answer when it stopped on the gradient alone).
+    /// Changes the linearisation, not the moves or the warm start.
+    pub fn qp_at(
+        &mut self,
+        state: &MassSpringDamperState<T>,
+        moves: &[[T; 1usize]; 4usize],
+        reference: &MassSpringDamperReference<T>,
+        params: &MassSpringDamperParams<T>,
+    ) -> Result<
+        &::mpc_runtime::qp::QpProblem<T, 64usize, 60usize>,
+        ::mpc_runtime::mpc::SolveError,
+    > {
+        Self::check(state, reference, params)?;
+        self.ubar.copy_from_slice(moves.as_flattened());
+        self.linearize_at(state, reference, params)?;
+        Ok(&self.qp)
+    }
     /// `Err` for a non-finite argument.
     fn check(
         state: &MassSpringDamperState<T>,
@@ -6517,16 +6536,28 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
         y_rows: &[T; 60usize],
     ) -> T {
         let hz = self.qp.hessian_times(z);
+        let grad: [T; 64usize] = ::core::array::from_fn(|i| hz[i] + self.qp.g[i]);
+        self.kkt_residual_with(&grad, z, y_bounds, y_rows)
+    }
+    /// [`Self::kkt_residual`] with the objective's gradient `grad` at `z` given.
+    #[allow(clippy::all)]
+    fn kkt_residual_with(
+        &self,
+        grad: &[T; 64usize],
+        z: &[T; 64usize],
+        y_bounds: &[T; 64usize],
+        y_rows: &[T; 60usize],
+    ) -> T {
         let mut grad_norm = <T as ::mpc_runtime::Real>::ONE;
         let mut stat = <T as ::mpc_runtime::Real>::ZERO;
         let mut compl = <T as ::mpc_runtime::Real>::ZERO;
         let mut primal = <T as ::mpc_runtime::Real>::ZERO;
         let mut residual: [T; 64usize] = ::core::array::from_fn(|i| {
-            hz[i] + self.qp.g[i] + y_bounds[i]
+            grad[i] + y_bounds[i]
         });
         self.qp.add_rows_transpose_times(y_rows, &mut residual);
         for i in 0..64usize {
-            let gi = hz[i] + self.qp.g[i];
+            let gi = grad[i];
             grad_norm = ::mpc_runtime::Real::max(
                 grad_norm,
                 ::mpc_runtime::Real::abs(gi),
@@ -6661,12 +6692,25 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
         params: &MassSpringDamperParams<T>,
     ) -> Result<[T; 4usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
+        self.value_and_gradient(state, moves, reference, params).map(|(_, g)| g)
+    }
+    /// [`Self::objective`] and [`Self::objective_gradient`] in one pass (the
+    /// arguments checked by the caller).
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    fn value_and_gradient(
+        &mut self,
+        state: &MassSpringDamperState<T>,
+        moves: &[[T; 1usize]; 4usize],
+        reference: &MassSpringDamperReference<T>,
+        params: &MassSpringDamperParams<T>,
+    ) -> Result<(T, [T; 4usize]), ::mpc_runtime::mpc::SolveError> {
         let finite = |v: &[T]| {
             v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
         };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
         let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..30usize {
@@ -6677,6 +6721,26 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
             );
             self.jac[k] = jac;
             let (obs, obs_jac) = MassSpringDamper::observe(&next, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(50.0) * e * e;
+            let v = <T as ::mpc_runtime::Scalar>::constant(-0.8) - obs[1usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(200.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(2.0) * v * v;
+            }
+            let v = obs[1usize] - <T as ::mpc_runtime::Scalar>::constant(0.8);
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(200.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(2.0) * v * v;
+            }
+            if k + 1 == 30usize {
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            }
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
             self.obs[k] = obs;
@@ -6772,10 +6836,18 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
                         * (moves[j][0usize] - previous);
             }
         }
+        for j in 0..4usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+        }
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
-        Ok(grad)
+        Ok((cost, grad))
     }
     ///Solves one step: solves the QP of the linear model exactly. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
     #[allow(clippy::all, unused_variables, unused_mut)]

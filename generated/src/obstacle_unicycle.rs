@@ -226,18 +226,18 @@ impl ObstacleUnicycle {
         let t95: S = e[1usize];
         let t96: S = e[2usize];
         let t98: S = t0 - t94;
-        let t99: S = ::mpc_runtime::Scalar::powi(t98, 2i32);
+        let t99: S = t98 * t98;
         let t100: S = t1 - t95;
-        let t101: S = ::mpc_runtime::Scalar::powi(t100, 2i32);
+        let t101: S = t100 * t100;
         let t102: S = t99 + t101;
         let t105: S = t102 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
         let t106: S = ::mpc_runtime::Scalar::sqrt(t105);
         let t107: S = t106 - t96;
-        let t108: S = ::mpc_runtime::Scalar::powi(t107, 2i32);
+        let t108: S = t107 * t107;
         let t109: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t108;
         let t110: S = ::mpc_runtime::Scalar::sqrt(t109);
         let t111: S = t107 + t110;
-        let t112: S = ::mpc_runtime::Scalar::powi(t111, 2i32);
+        let t112: S = t111 * t111;
         let t115: S = t112 * <S as ::mpc_runtime::Scalar>::constant(0.25);
         let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t115;
         let t116_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t116;
@@ -283,13 +283,13 @@ impl ObstacleUnicycle {
         let t349: S = t348 * t116_inv;
         let t350: S = t255 * t287;
         let t351: S = t269 * t287;
-        let t352: S = ::mpc_runtime::Scalar::powi(t255, 2i32);
+        let t352: S = t255 * t255;
         let t353: S = t349 * t352;
         let t354: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t287;
         let t355: S = t353 + t354;
         let t401: S = t255 * t269;
         let t402: S = t349 * t401;
-        let t403: S = ::mpc_runtime::Scalar::powi(t269, 2i32);
+        let t403: S = t269 * t269;
         let t404: S = t349 * t403;
         let t405: S = t354 + t404;
         (t117, [t350, t351], [t355, t402, t405])
@@ -307,48 +307,48 @@ impl ObstacleUnicycle {
         let t95: S = e[1usize];
         let t96: S = e[2usize];
         let t98: S = t0 - t94;
-        let t99: S = ::mpc_runtime::Scalar::powi(t98, 2i32);
+        let t99: S = t98 * t98;
         let t100: S = t1 - t95;
-        let t101: S = ::mpc_runtime::Scalar::powi(t100, 2i32);
+        let t101: S = t100 * t100;
         let t102: S = t99 + t101;
         let t105: S = t102 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
         let t106: S = ::mpc_runtime::Scalar::sqrt(t105);
         let t107: S = t106 - t96;
-        let t108: S = ::mpc_runtime::Scalar::powi(t107, 2i32);
+        let t108: S = t107 * t107;
         let t109: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t108;
         let t110: S = ::mpc_runtime::Scalar::sqrt(t109);
         let t111: S = t107 + t110;
-        let t112: S = ::mpc_runtime::Scalar::powi(t111, 2i32);
+        let t112: S = t111 * t111;
         let t115: S = t112 * <S as ::mpc_runtime::Scalar>::constant(0.25);
         let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t115;
         let t117: S = <S as ::mpc_runtime::Scalar>::constant(0.5) / t116;
         t117
     }
-    ///Penalty 0's gradient alone (what the objective's gradient sums).
+    ///Penalty 0's value and gradient (what the objective's gradient sums), without its Hessian.
     #[allow(unused_variables, clippy::all)]
     pub fn penalty0_gradient<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 0usize],
         e: &[S; 3usize],
-    ) -> [S; 2usize] {
+    ) -> (S, [S; 2usize]) {
         let t0: S = x[0usize];
         let t1: S = x[1usize];
         let t94: S = e[0usize];
         let t95: S = e[1usize];
         let t96: S = e[2usize];
         let t98: S = t0 - t94;
-        let t99: S = ::mpc_runtime::Scalar::powi(t98, 2i32);
+        let t99: S = t98 * t98;
         let t100: S = t1 - t95;
-        let t101: S = ::mpc_runtime::Scalar::powi(t100, 2i32);
+        let t101: S = t100 * t100;
         let t102: S = t99 + t101;
         let t105: S = t102 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
         let t106: S = ::mpc_runtime::Scalar::sqrt(t105);
         let t107: S = t106 - t96;
-        let t108: S = ::mpc_runtime::Scalar::powi(t107, 2i32);
+        let t108: S = t107 * t107;
         let t109: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t108;
         let t110: S = ::mpc_runtime::Scalar::sqrt(t109);
         let t111: S = t107 + t110;
-        let t112: S = ::mpc_runtime::Scalar::powi(t111, 2i32);
+        let t112: S = t111 * t111;
         let t115: S = t112 * <S as ::mpc_runtime::Scalar>::constant(0.25);
         let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t115;
         let t116_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t116;
@@ -370,7 +370,7 @@ impl ObstacleUnicycle {
         let t287: S = t286 * t116_inv;
         let t350: S = t255 * t287;
         let t351: S = t269 * t287;
-        [t350, t351]
+        (t117, [t350, t351])
     }
     ///The declared continuous dynamics: `x' = f(x, u, p)`.
     #[allow(unused_variables, clippy::all)]
@@ -784,6 +784,25 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
     /// The QP of the last linearisation (the tests compare it with the witness's).
     pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize> {
         &self.qp
+    }
+    /// The QP a solve would build at `moves`: the model linearised and condensed along
+    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+    /// at the iterate before its answer when it stopped on the gradient alone).
+    /// Changes the linearisation, not the moves or the warm start.
+    pub fn qp_at(
+        &mut self,
+        state: &ObstacleUnicycleState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &ObstacleUnicycleReference<T>,
+        params: &ObstacleUnicycleParams<T>,
+    ) -> Result<
+        &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+        ::mpc_runtime::mpc::SolveError,
+    > {
+        Self::check(state, reference, params)?;
+        self.ubar.copy_from_slice(moves.as_flattened());
+        self.linearize_at(state, reference, params)?;
+        Ok(&self.qp)
     }
     /// `Err` for a non-finite argument.
     fn check(
@@ -4955,16 +4974,28 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
         y_rows: &[T; 0usize],
     ) -> T {
         let hz = self.qp.hessian_times(z);
+        let grad: [T; 6usize] = ::core::array::from_fn(|i| hz[i] + self.qp.g[i]);
+        self.kkt_residual_with(&grad, z, y_bounds, y_rows)
+    }
+    /// [`Self::kkt_residual`] with the objective's gradient `grad` at `z` given.
+    #[allow(clippy::all)]
+    fn kkt_residual_with(
+        &self,
+        grad: &[T; 6usize],
+        z: &[T; 6usize],
+        y_bounds: &[T; 6usize],
+        y_rows: &[T; 0usize],
+    ) -> T {
         let mut grad_norm = <T as ::mpc_runtime::Real>::ONE;
         let mut stat = <T as ::mpc_runtime::Real>::ZERO;
         let mut compl = <T as ::mpc_runtime::Real>::ZERO;
         let mut primal = <T as ::mpc_runtime::Real>::ZERO;
         let mut residual: [T; 6usize] = ::core::array::from_fn(|i| {
-            hz[i] + self.qp.g[i] + y_bounds[i]
+            grad[i] + y_bounds[i]
         });
         self.qp.add_rows_transpose_times(y_rows, &mut residual);
         for i in 0..6usize {
-            let gi = hz[i] + self.qp.g[i];
+            let gi = grad[i];
             grad_norm = ::mpc_runtime::Real::max(
                 grad_norm,
                 ::mpc_runtime::Real::abs(gi),
@@ -5095,12 +5126,25 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
         params: &ObstacleUnicycleParams<T>,
     ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
+        self.value_and_gradient(state, moves, reference, params).map(|(_, g)| g)
+    }
+    /// [`Self::objective`] and [`Self::objective_gradient`] in one pass (the
+    /// arguments checked by the caller).
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    fn value_and_gradient(
+        &mut self,
+        state: &ObstacleUnicycleState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &ObstacleUnicycleReference<T>,
+        params: &ObstacleUnicycleParams<T>,
+    ) -> Result<(T, [T; 6usize]), ::mpc_runtime::mpc::SolveError> {
         let finite = |v: &[T]| {
             v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
         };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
         let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..15usize {
@@ -5111,13 +5155,19 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
             );
             self.jac[k] = jac;
             let (obs, obs_jac) = ObstacleUnicycle::observe(&next, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            let e = obs[1usize] - reference.track[k][1usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            if k + 1 == 15usize {}
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
             for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
-                let grad = ObstacleUnicycle::penalty0_gradient(&next, &p, &e);
+                let (value, grad) = ObstacleUnicycle::penalty0_gradient(&next, &p, &e);
+                cost += value;
                 for i in 0..2usize {
                     g[i] += grad[i];
                 }
@@ -5226,10 +5276,26 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
                         * (moves[j][1usize] - previous);
             }
         }
+        for j in 0..3usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+        }
+        for j in 0..3usize {
+            let e = moves[j][1usize] - uref[1usize];
+            let d = moves[j][1usize]
+                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+        }
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
-        Ok(grad)
+        Ok((cost, grad))
     }
     ///Solves one step: runs up to 200 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
     #[allow(clippy::all, unused_variables, unused_mut)]
@@ -5307,6 +5373,48 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
                 trial_merit <= merit - T::from_f64(1e-4) * alpha * predicted
                     || predicted <= small
             };
+            let step_size = (0..6usize)
+                .fold(
+                    <T as ::mpc_runtime::Real>::ZERO,
+                    |m, c| ::mpc_runtime::Real::max(
+                        m,
+                        ::mpc_runtime::Real::abs(self.z[c] - start[c]),
+                    ),
+                );
+            let scale = (0..6usize)
+                .fold(
+                    <T as ::mpc_runtime::Real>::ONE,
+                    |m, c| ::mpc_runtime::Real::max(
+                        m,
+                        ::mpc_runtime::Real::abs(start[c]),
+                    ),
+                );
+            if step_size
+                <= <T as ::mpc_runtime::Scalar>::constant(0.0031622776601683794) * scale
+            {
+                let trial: [T; 6usize] = ::core::array::from_fn(|c| self.z[c]);
+                if let Ok((f, grad)) = self
+                    .value_and_gradient(state, &to_moves(&trial), reference, params)
+                {
+                    if enough(f, <T as ::mpc_runtime::Real>::ONE) {
+                        let r = self
+                            .kkt_residual_with(
+                                &grad,
+                                &trial,
+                                &self.y_bounds,
+                                &self.y_rows,
+                            );
+                        if r <= <T as ::mpc_runtime::Scalar>::constant(0.000000001) {
+                            self.ubar = trial;
+                            merit = f;
+                            step_length = <T as ::mpc_runtime::Real>::ONE;
+                            kkt = r;
+                            converged = true;
+                            break;
+                        }
+                    }
+                }
+            }
             let mut alpha = <T as ::mpc_runtime::Real>::ONE;
             let mut trial: [T; 6usize] = ::core::array::from_fn(|c| self.z[c]);
             self.ubar = trial;
@@ -5720,18 +5828,18 @@ impl ObstacleUnicycleExact {
         let t95: S = e[1usize];
         let t96: S = e[2usize];
         let t98: S = t0 - t94;
-        let t99: S = ::mpc_runtime::Scalar::powi(t98, 2i32);
+        let t99: S = t98 * t98;
         let t100: S = t1 - t95;
-        let t101: S = ::mpc_runtime::Scalar::powi(t100, 2i32);
+        let t101: S = t100 * t100;
         let t102: S = t99 + t101;
         let t105: S = t102 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
         let t106: S = ::mpc_runtime::Scalar::sqrt(t105);
         let t107: S = t106 - t96;
-        let t108: S = ::mpc_runtime::Scalar::powi(t107, 2i32);
+        let t108: S = t107 * t107;
         let t109: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t108;
         let t110: S = ::mpc_runtime::Scalar::sqrt(t109);
         let t111: S = t107 + t110;
-        let t112: S = ::mpc_runtime::Scalar::powi(t111, 2i32);
+        let t112: S = t111 * t111;
         let t115: S = t112 * <S as ::mpc_runtime::Scalar>::constant(0.25);
         let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t115;
         let t116_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t116;
@@ -5777,13 +5885,13 @@ impl ObstacleUnicycleExact {
         let t547: S = t546 * t116_inv;
         let t548: S = t255 * t485;
         let t549: S = t269 * t485;
-        let t550: S = ::mpc_runtime::Scalar::powi(t255, 2i32);
+        let t550: S = t255 * t255;
         let t551: S = t547 * t550;
         let t552: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t485;
         let t553: S = t551 + t552;
         let t599: S = t255 * t269;
         let t600: S = t547 * t599;
-        let t601: S = ::mpc_runtime::Scalar::powi(t269, 2i32);
+        let t601: S = t269 * t269;
         let t602: S = t547 * t601;
         let t603: S = t552 + t602;
         (t117, [t548, t549], [t553, t600, t603])
@@ -5801,48 +5909,48 @@ impl ObstacleUnicycleExact {
         let t95: S = e[1usize];
         let t96: S = e[2usize];
         let t98: S = t0 - t94;
-        let t99: S = ::mpc_runtime::Scalar::powi(t98, 2i32);
+        let t99: S = t98 * t98;
         let t100: S = t1 - t95;
-        let t101: S = ::mpc_runtime::Scalar::powi(t100, 2i32);
+        let t101: S = t100 * t100;
         let t102: S = t99 + t101;
         let t105: S = t102 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
         let t106: S = ::mpc_runtime::Scalar::sqrt(t105);
         let t107: S = t106 - t96;
-        let t108: S = ::mpc_runtime::Scalar::powi(t107, 2i32);
+        let t108: S = t107 * t107;
         let t109: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t108;
         let t110: S = ::mpc_runtime::Scalar::sqrt(t109);
         let t111: S = t107 + t110;
-        let t112: S = ::mpc_runtime::Scalar::powi(t111, 2i32);
+        let t112: S = t111 * t111;
         let t115: S = t112 * <S as ::mpc_runtime::Scalar>::constant(0.25);
         let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t115;
         let t117: S = <S as ::mpc_runtime::Scalar>::constant(0.5) / t116;
         t117
     }
-    ///Penalty 0's gradient alone (what the objective's gradient sums).
+    ///Penalty 0's value and gradient (what the objective's gradient sums), without its Hessian.
     #[allow(unused_variables, clippy::all)]
     pub fn penalty0_gradient<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 0usize],
         e: &[S; 3usize],
-    ) -> [S; 2usize] {
+    ) -> (S, [S; 2usize]) {
         let t0: S = x[0usize];
         let t1: S = x[1usize];
         let t94: S = e[0usize];
         let t95: S = e[1usize];
         let t96: S = e[2usize];
         let t98: S = t0 - t94;
-        let t99: S = ::mpc_runtime::Scalar::powi(t98, 2i32);
+        let t99: S = t98 * t98;
         let t100: S = t1 - t95;
-        let t101: S = ::mpc_runtime::Scalar::powi(t100, 2i32);
+        let t101: S = t100 * t100;
         let t102: S = t99 + t101;
         let t105: S = t102 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
         let t106: S = ::mpc_runtime::Scalar::sqrt(t105);
         let t107: S = t106 - t96;
-        let t108: S = ::mpc_runtime::Scalar::powi(t107, 2i32);
+        let t108: S = t107 * t107;
         let t109: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t108;
         let t110: S = ::mpc_runtime::Scalar::sqrt(t109);
         let t111: S = t107 + t110;
-        let t112: S = ::mpc_runtime::Scalar::powi(t111, 2i32);
+        let t112: S = t111 * t111;
         let t115: S = t112 * <S as ::mpc_runtime::Scalar>::constant(0.25);
         let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t115;
         let t116_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t116;
@@ -5864,7 +5972,7 @@ impl ObstacleUnicycleExact {
         let t485: S = t484 * t116_inv;
         let t548: S = t255 * t485;
         let t549: S = t269 * t485;
-        [t548, t549]
+        (t117, [t548, t549])
     }
     ///The declared continuous dynamics: `x' = f(x, u, p)`.
     #[allow(unused_variables, clippy::all)]
@@ -6436,6 +6544,25 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
     /// The QP of the last linearisation (the tests compare it with the witness's).
     pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize> {
         &self.qp
+    }
+    /// The QP a solve would build at `moves`: the model linearised and condensed along
+    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+    /// at the iterate before its answer when it stopped on the gradient alone).
+    /// Changes the linearisation, not the moves or the warm start.
+    pub fn qp_at(
+        &mut self,
+        state: &ObstacleUnicycleExactState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &ObstacleUnicycleExactReference<T>,
+        params: &ObstacleUnicycleExactParams<T>,
+    ) -> Result<
+        &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+        ::mpc_runtime::mpc::SolveError,
+    > {
+        Self::check(state, reference, params)?;
+        self.ubar.copy_from_slice(moves.as_flattened());
+        self.linearize_at(state, reference, params)?;
+        Ok(&self.qp)
     }
     /// `Err` for a non-finite argument.
     fn check(
@@ -8699,16 +8826,28 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
         y_rows: &[T; 0usize],
     ) -> T {
         let hz = self.qp.hessian_times(z);
+        let grad: [T; 6usize] = ::core::array::from_fn(|i| hz[i] + self.qp.g[i]);
+        self.kkt_residual_with(&grad, z, y_bounds, y_rows)
+    }
+    /// [`Self::kkt_residual`] with the objective's gradient `grad` at `z` given.
+    #[allow(clippy::all)]
+    fn kkt_residual_with(
+        &self,
+        grad: &[T; 6usize],
+        z: &[T; 6usize],
+        y_bounds: &[T; 6usize],
+        y_rows: &[T; 0usize],
+    ) -> T {
         let mut grad_norm = <T as ::mpc_runtime::Real>::ONE;
         let mut stat = <T as ::mpc_runtime::Real>::ZERO;
         let mut compl = <T as ::mpc_runtime::Real>::ZERO;
         let mut primal = <T as ::mpc_runtime::Real>::ZERO;
         let mut residual: [T; 6usize] = ::core::array::from_fn(|i| {
-            hz[i] + self.qp.g[i] + y_bounds[i]
+            grad[i] + y_bounds[i]
         });
         self.qp.add_rows_transpose_times(y_rows, &mut residual);
         for i in 0..6usize {
-            let gi = hz[i] + self.qp.g[i];
+            let gi = grad[i];
             grad_norm = ::mpc_runtime::Real::max(
                 grad_norm,
                 ::mpc_runtime::Real::abs(gi),
@@ -8839,12 +8978,25 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
         params: &ObstacleUnicycleExactParams<T>,
     ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
+        self.value_and_gradient(state, moves, reference, params).map(|(_, g)| g)
+    }
+    /// [`Self::objective`] and [`Self::objective_gradient`] in one pass (the
+    /// arguments checked by the caller).
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    fn value_and_gradient(
+        &mut self,
+        state: &ObstacleUnicycleExactState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &ObstacleUnicycleExactReference<T>,
+        params: &ObstacleUnicycleExactParams<T>,
+    ) -> Result<(T, [T; 6usize]), ::mpc_runtime::mpc::SolveError> {
         let finite = |v: &[T]| {
             v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
         };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
         let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..15usize {
@@ -8855,13 +9007,23 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
             );
             self.jac[k] = jac;
             let (obs, obs_jac) = ObstacleUnicycleExact::observe(&next, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            let e = obs[1usize] - reference.track[k][1usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            if k + 1 == 15usize {}
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
             for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
-                let grad = ObstacleUnicycleExact::penalty0_gradient(&next, &p, &e);
+                let (value, grad) = ObstacleUnicycleExact::penalty0_gradient(
+                    &next,
+                    &p,
+                    &e,
+                );
+                cost += value;
                 for i in 0..2usize {
                     g[i] += grad[i];
                 }
@@ -8970,10 +9132,26 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
                         * (moves[j][1usize] - previous);
             }
         }
+        for j in 0..3usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+        }
+        for j in 0..3usize {
+            let e = moves[j][1usize] - uref[1usize];
+            let d = moves[j][1usize]
+                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+        }
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
-        Ok(grad)
+        Ok((cost, grad))
     }
     ///Solves one step: runs up to 200 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (the exact Hessian of the objective in the moves, the model's curvature carried by second-order sensitivities, its eigenvalues floored so the QP stays convex), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance. The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
     #[allow(clippy::all, unused_variables, unused_mut)]
@@ -9051,6 +9229,48 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
                 trial_merit <= merit - T::from_f64(1e-4) * alpha * predicted
                     || predicted <= small
             };
+            let step_size = (0..6usize)
+                .fold(
+                    <T as ::mpc_runtime::Real>::ZERO,
+                    |m, c| ::mpc_runtime::Real::max(
+                        m,
+                        ::mpc_runtime::Real::abs(self.z[c] - start[c]),
+                    ),
+                );
+            let scale = (0..6usize)
+                .fold(
+                    <T as ::mpc_runtime::Real>::ONE,
+                    |m, c| ::mpc_runtime::Real::max(
+                        m,
+                        ::mpc_runtime::Real::abs(start[c]),
+                    ),
+                );
+            if step_size
+                <= <T as ::mpc_runtime::Scalar>::constant(0.0031622776601683794) * scale
+            {
+                let trial: [T; 6usize] = ::core::array::from_fn(|c| self.z[c]);
+                if let Ok((f, grad)) = self
+                    .value_and_gradient(state, &to_moves(&trial), reference, params)
+                {
+                    if enough(f, <T as ::mpc_runtime::Real>::ONE) {
+                        let r = self
+                            .kkt_residual_with(
+                                &grad,
+                                &trial,
+                                &self.y_bounds,
+                                &self.y_rows,
+                            );
+                        if r <= <T as ::mpc_runtime::Scalar>::constant(0.000000001) {
+                            self.ubar = trial;
+                            merit = f;
+                            step_length = <T as ::mpc_runtime::Real>::ONE;
+                            kkt = r;
+                            converged = true;
+                            break;
+                        }
+                    }
+                }
+            }
             let mut alpha = <T as ::mpc_runtime::Real>::ONE;
             let mut trial: [T; 6usize] = ::core::array::from_fn(|c| self.z[c]);
             self.ubar = trial;

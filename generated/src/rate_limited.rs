@@ -690,6 +690,25 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
     pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 8usize, 6usize> {
         &self.qp
     }
+    /// The QP a solve would build at `moves`: the model linearised and condensed along
+    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+    /// at the iterate before its answer when it stopped on the gradient alone).
+    /// Changes the linearisation, not the moves or the warm start.
+    pub fn qp_at(
+        &mut self,
+        state: &RateLimitedState<T>,
+        moves: &[[T; 2usize]; 4usize],
+        reference: &RateLimitedReference<T>,
+        params: &RateLimitedParams<T>,
+    ) -> Result<
+        &::mpc_runtime::qp::QpProblem<T, 8usize, 6usize>,
+        ::mpc_runtime::mpc::SolveError,
+    > {
+        Self::check(state, reference, params)?;
+        self.ubar.copy_from_slice(moves.as_flattened());
+        self.linearize_at(state, reference, params)?;
+        Ok(&self.qp)
+    }
     /// `Err` for a non-finite argument.
     fn check(
         state: &RateLimitedState<T>,
@@ -1414,16 +1433,28 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
         y_rows: &[T; 6usize],
     ) -> T {
         let hz = self.qp.hessian_times(z);
+        let grad: [T; 8usize] = ::core::array::from_fn(|i| hz[i] + self.qp.g[i]);
+        self.kkt_residual_with(&grad, z, y_bounds, y_rows)
+    }
+    /// [`Self::kkt_residual`] with the objective's gradient `grad` at `z` given.
+    #[allow(clippy::all)]
+    fn kkt_residual_with(
+        &self,
+        grad: &[T; 8usize],
+        z: &[T; 8usize],
+        y_bounds: &[T; 8usize],
+        y_rows: &[T; 6usize],
+    ) -> T {
         let mut grad_norm = <T as ::mpc_runtime::Real>::ONE;
         let mut stat = <T as ::mpc_runtime::Real>::ZERO;
         let mut compl = <T as ::mpc_runtime::Real>::ZERO;
         let mut primal = <T as ::mpc_runtime::Real>::ZERO;
         let mut residual: [T; 8usize] = ::core::array::from_fn(|i| {
-            hz[i] + self.qp.g[i] + y_bounds[i]
+            grad[i] + y_bounds[i]
         });
         self.qp.add_rows_transpose_times(y_rows, &mut residual);
         for i in 0..8usize {
-            let gi = hz[i] + self.qp.g[i];
+            let gi = grad[i];
             grad_norm = ::mpc_runtime::Real::max(
                 grad_norm,
                 ::mpc_runtime::Real::abs(gi),
@@ -1551,12 +1582,25 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
         params: &RateLimitedParams<T>,
     ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
+        self.value_and_gradient(state, moves, reference, params).map(|(_, g)| g)
+    }
+    /// [`Self::objective`] and [`Self::objective_gradient`] in one pass (the
+    /// arguments checked by the caller).
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    fn value_and_gradient(
+        &mut self,
+        state: &RateLimitedState<T>,
+        moves: &[[T; 2usize]; 4usize],
+        reference: &RateLimitedReference<T>,
+        params: &RateLimitedParams<T>,
+    ) -> Result<(T, [T; 8usize]), ::mpc_runtime::mpc::SolveError> {
         let finite = |v: &[T]| {
             v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
         };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
         let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..12usize {
@@ -1567,6 +1611,11 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
             );
             self.jac[k] = jac;
             let (obs, obs_jac) = RateLimited::observe(&next, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            let e = obs[1usize] - reference.track[k][1usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            if k + 1 == 12usize {}
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
             self.obs[k] = obs;
@@ -1663,10 +1712,26 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
                         * (moves[j][1usize] - previous);
             }
         }
+        for j in 0..4usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+        }
+        for j in 0..4usize {
+            let e = moves[j][1usize] - uref[1usize];
+            let d = moves[j][1usize]
+                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+        }
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
-        Ok(grad)
+        Ok((cost, grad))
     }
     ///Solves one step: solves the QP of the linear model exactly. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
     #[allow(clippy::all, unused_variables, unused_mut)]

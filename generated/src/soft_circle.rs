@@ -228,9 +228,9 @@ impl SoftCircle {
         let t4: S = p[0usize];
         let t5: S = p[1usize];
         let t12: S = t0 - t4;
-        let t13: S = ::mpc_runtime::Scalar::powi(t12, 2i32);
+        let t13: S = t12 * t12;
         let t14: S = t1 - t5;
-        let t15: S = ::mpc_runtime::Scalar::powi(t14, 2i32);
+        let t15: S = t14 * t14;
         let t16: S = t13 + t15;
         [t16]
     }
@@ -262,9 +262,9 @@ impl SoftCircle {
         let t4: S = p[0usize];
         let t5: S = p[1usize];
         let t12: S = t0 - t4;
-        let t13: S = ::mpc_runtime::Scalar::powi(t12, 2i32);
+        let t13: S = t12 * t12;
         let t14: S = t1 - t5;
-        let t15: S = ::mpc_runtime::Scalar::powi(t14, 2i32);
+        let t15: S = t14 * t14;
         let t16: S = t13 + t15;
         let t20: S = t12 * <S as ::mpc_runtime::Scalar>::constant(2.0);
         let t21: S = t14 * <S as ::mpc_runtime::Scalar>::constant(2.0);
@@ -281,9 +281,9 @@ impl SoftCircle {
         let t4: S = p[0usize];
         let t5: S = p[1usize];
         let t12: S = t0 - t4;
-        let t13: S = ::mpc_runtime::Scalar::powi(t12, 2i32);
+        let t13: S = t12 * t12;
         let t14: S = t1 - t5;
-        let t15: S = ::mpc_runtime::Scalar::powi(t14, 2i32);
+        let t15: S = t14 * t14;
         let t16: S = t13 + t15;
         [t0, t1, t16]
     }
@@ -473,6 +473,25 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
     /// The QP of the last linearisation (the tests compare it with the witness's).
     pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 18usize, 12usize> {
         &self.qp
+    }
+    /// The QP a solve would build at `moves`: the model linearised and condensed along
+    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+    /// at the iterate before its answer when it stopped on the gradient alone).
+    /// Changes the linearisation, not the moves or the warm start.
+    pub fn qp_at(
+        &mut self,
+        state: &SoftCircleState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &SoftCircleReference<T>,
+        params: &SoftCircleParams<T>,
+    ) -> Result<
+        &::mpc_runtime::qp::QpProblem<T, 18usize, 12usize>,
+        ::mpc_runtime::mpc::SolveError,
+    > {
+        Self::check(state, reference, params)?;
+        self.ubar.copy_from_slice(moves.as_flattened());
+        self.linearize_at(state, reference, params)?;
+        Ok(&self.qp)
     }
     /// `Err` for a non-finite argument.
     fn check(
@@ -1125,16 +1144,28 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
         y_rows: &[T; 12usize],
     ) -> T {
         let hz = self.qp.hessian_times(z);
+        let grad: [T; 18usize] = ::core::array::from_fn(|i| hz[i] + self.qp.g[i]);
+        self.kkt_residual_with(&grad, z, y_bounds, y_rows)
+    }
+    /// [`Self::kkt_residual`] with the objective's gradient `grad` at `z` given.
+    #[allow(clippy::all)]
+    fn kkt_residual_with(
+        &self,
+        grad: &[T; 18usize],
+        z: &[T; 18usize],
+        y_bounds: &[T; 18usize],
+        y_rows: &[T; 12usize],
+    ) -> T {
         let mut grad_norm = <T as ::mpc_runtime::Real>::ONE;
         let mut stat = <T as ::mpc_runtime::Real>::ZERO;
         let mut compl = <T as ::mpc_runtime::Real>::ZERO;
         let mut primal = <T as ::mpc_runtime::Real>::ZERO;
         let mut residual: [T; 18usize] = ::core::array::from_fn(|i| {
-            hz[i] + self.qp.g[i] + y_bounds[i]
+            grad[i] + y_bounds[i]
         });
         self.qp.add_rows_transpose_times(y_rows, &mut residual);
         for i in 0..18usize {
-            let gi = hz[i] + self.qp.g[i];
+            let gi = grad[i];
             grad_norm = ::mpc_runtime::Real::max(
                 grad_norm,
                 ::mpc_runtime::Real::abs(gi),
@@ -1268,12 +1299,25 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
         params: &SoftCircleParams<T>,
     ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
+        self.value_and_gradient(state, moves, reference, params).map(|(_, g)| g)
+    }
+    /// [`Self::objective`] and [`Self::objective_gradient`] in one pass (the
+    /// arguments checked by the caller).
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    fn value_and_gradient(
+        &mut self,
+        state: &SoftCircleState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &SoftCircleReference<T>,
+        params: &SoftCircleParams<T>,
+    ) -> Result<(T, [T; 6usize]), ::mpc_runtime::mpc::SolveError> {
         let finite = |v: &[T]| {
             v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
         };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
         let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..12usize {
@@ -1284,6 +1328,17 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
             );
             self.jac[k] = jac;
             let (obs, obs_jac) = SoftCircle::observe(&next, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            let e = obs[1usize] - reference.track[k][1usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            let v = p[2usize] - obs[2usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(20.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(0.2) * v * v;
+            }
+            if k + 1 == 12usize {}
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
             self.obs[k] = obs;
@@ -1388,10 +1443,26 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
                         * (moves[j][1usize] - previous);
             }
         }
+        for j in 0..3usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+        }
+        for j in 0..3usize {
+            let e = moves[j][1usize] - uref[1usize];
+            let d = moves[j][1usize]
+                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+        }
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
-        Ok(grad)
+        Ok((cost, grad))
     }
     ///Solves one step: runs up to 60 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
     #[allow(clippy::all, unused_variables, unused_mut)]

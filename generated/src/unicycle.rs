@@ -606,6 +606,25 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
     pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize> {
         &self.qp
     }
+    /// The QP a solve would build at `moves`: the model linearised and condensed along
+    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+    /// at the iterate before its answer when it stopped on the gradient alone).
+    /// Changes the linearisation, not the moves or the warm start.
+    pub fn qp_at(
+        &mut self,
+        state: &UnicycleState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &UnicycleReference<T>,
+        params: &UnicycleParams<T>,
+    ) -> Result<
+        &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+        ::mpc_runtime::mpc::SolveError,
+    > {
+        Self::check(state, reference, params)?;
+        self.ubar.copy_from_slice(moves.as_flattened());
+        self.linearize_at(state, reference, params)?;
+        Ok(&self.qp)
+    }
     /// `Err` for a non-finite argument.
     fn check(
         state: &UnicycleState<T>,
@@ -3149,16 +3168,28 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
         y_rows: &[T; 0usize],
     ) -> T {
         let hz = self.qp.hessian_times(z);
+        let grad: [T; 6usize] = ::core::array::from_fn(|i| hz[i] + self.qp.g[i]);
+        self.kkt_residual_with(&grad, z, y_bounds, y_rows)
+    }
+    /// [`Self::kkt_residual`] with the objective's gradient `grad` at `z` given.
+    #[allow(clippy::all)]
+    fn kkt_residual_with(
+        &self,
+        grad: &[T; 6usize],
+        z: &[T; 6usize],
+        y_bounds: &[T; 6usize],
+        y_rows: &[T; 0usize],
+    ) -> T {
         let mut grad_norm = <T as ::mpc_runtime::Real>::ONE;
         let mut stat = <T as ::mpc_runtime::Real>::ZERO;
         let mut compl = <T as ::mpc_runtime::Real>::ZERO;
         let mut primal = <T as ::mpc_runtime::Real>::ZERO;
         let mut residual: [T; 6usize] = ::core::array::from_fn(|i| {
-            hz[i] + self.qp.g[i] + y_bounds[i]
+            grad[i] + y_bounds[i]
         });
         self.qp.add_rows_transpose_times(y_rows, &mut residual);
         for i in 0..6usize {
-            let gi = hz[i] + self.qp.g[i];
+            let gi = grad[i];
             grad_norm = ::mpc_runtime::Real::max(
                 grad_norm,
                 ::mpc_runtime::Real::abs(gi),
@@ -3288,12 +3319,25 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
         params: &UnicycleParams<T>,
     ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
+        self.value_and_gradient(state, moves, reference, params).map(|(_, g)| g)
+    }
+    /// [`Self::objective`] and [`Self::objective_gradient`] in one pass (the
+    /// arguments checked by the caller).
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    fn value_and_gradient(
+        &mut self,
+        state: &UnicycleState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &UnicycleReference<T>,
+        params: &UnicycleParams<T>,
+    ) -> Result<(T, [T; 6usize]), ::mpc_runtime::mpc::SolveError> {
         let finite = |v: &[T]| {
             v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
         };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
         let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..15usize {
@@ -3304,6 +3348,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
             );
             self.jac[k] = jac;
             let (obs, obs_jac) = Unicycle::observe(&next, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            let e = obs[1usize] - reference.track[k][1usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            let e = obs[2usize] - reference.track[k][2usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(0.5) * e * e;
+            if k + 1 == 15usize {}
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
             self.obs[k] = obs;
@@ -3415,10 +3466,26 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
                         * (moves[j][1usize] - previous);
             }
         }
+        for j in 0..3usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+        }
+        for j in 0..3usize {
+            let e = moves[j][1usize] - uref[1usize];
+            let d = moves[j][1usize]
+                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+        }
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
-        Ok(grad)
+        Ok((cost, grad))
     }
     ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
     #[allow(clippy::all, unused_variables, unused_mut)]
@@ -4273,6 +4340,25 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
     pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize> {
         &self.qp
     }
+    /// The QP a solve would build at `moves`: the model linearised and condensed along
+    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+    /// at the iterate before its answer when it stopped on the gradient alone).
+    /// Changes the linearisation, not the moves or the warm start.
+    pub fn qp_at(
+        &mut self,
+        state: &UnicycleLoopedState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &UnicycleLoopedReference<T>,
+        params: &UnicycleLoopedParams<T>,
+    ) -> Result<
+        &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+        ::mpc_runtime::mpc::SolveError,
+    > {
+        Self::check(state, reference, params)?;
+        self.ubar.copy_from_slice(moves.as_flattened());
+        self.linearize_at(state, reference, params)?;
+        Ok(&self.qp)
+    }
     /// `Err` for a non-finite argument.
     fn check(
         state: &UnicycleLoopedState<T>,
@@ -4717,13 +4803,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
                 let c308: T = c65 - c70;
                 let c309: T = c19 * c308;
                 let c310: T = c250 + c309;
-                let c311: T = ::mpc_runtime::Scalar::powi(c19, 2i32);
+                let c311: T = c19 * c19;
                 let c312: T = c252 + c311;
                 let c313: T = c120 * c308;
                 let c314: T = c255 + c313;
                 let c315: T = c19 * c120;
                 let c316: T = c257 + c315;
-                let c317: T = ::mpc_runtime::Scalar::powi(c120, 2i32);
+                let c317: T = c120 * c120;
                 let c318: T = c259 + c317;
                 let c319: T = c21 * c308;
                 let c320: T = c262 + c319;
@@ -4731,7 +4817,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
                 let c322: T = c264 + c321;
                 let c323: T = c21 * c120;
                 let c324: T = c266 + c323;
-                let c325: T = ::mpc_runtime::Scalar::powi(c21, 2i32);
+                let c325: T = c21 * c21;
                 let c326: T = c268 + c325;
                 let c327: T = c122 * c308;
                 let c328: T = c271 + c327;
@@ -4741,7 +4827,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
                 let c332: T = c275 + c331;
                 let c333: T = c21 * c122;
                 let c334: T = c277 + c333;
-                let c335: T = ::mpc_runtime::Scalar::powi(c122, 2i32);
+                let c335: T = c122 * c122;
                 let c336: T = c279 + c335;
                 let c337: T = c23 * c308;
                 let c338: T = c282 + c337;
@@ -4753,7 +4839,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
                 let c344: T = c288 + c343;
                 let c345: T = c23 * c122;
                 let c346: T = c290 + c345;
-                let c347: T = ::mpc_runtime::Scalar::powi(c23, 2i32);
+                let c347: T = c23 * c23;
                 let c348: T = c292 + c347;
                 let c349: T = c124 * c308;
                 let c350: T = c295 + c349;
@@ -4767,7 +4853,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
                 let c358: T = c303 + c357;
                 let c359: T = c23 * c124;
                 let c360: T = c305 + c359;
-                let c361: T = ::mpc_runtime::Scalar::powi(c124, 2i32);
+                let c361: T = c124 * c124;
                 let c362: T = c307 + c361;
                 self.sens[0usize][0usize] = c74;
                 self.sens[0usize][1usize] = c78;
@@ -5097,13 +5183,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
                     let c308: T = c65 - c70;
                     let c309: T = c19 * c308;
                     let c310: T = c250 + c309;
-                    let c311: T = ::mpc_runtime::Scalar::powi(c19, 2i32);
+                    let c311: T = c19 * c19;
                     let c312: T = c252 + c311;
                     let c313: T = c120 * c308;
                     let c314: T = c255 + c313;
                     let c315: T = c19 * c120;
                     let c316: T = c257 + c315;
-                    let c317: T = ::mpc_runtime::Scalar::powi(c120, 2i32);
+                    let c317: T = c120 * c120;
                     let c318: T = c259 + c317;
                     let c319: T = c21 * c308;
                     let c320: T = c262 + c319;
@@ -5111,7 +5197,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
                     let c322: T = c264 + c321;
                     let c323: T = c21 * c120;
                     let c324: T = c266 + c323;
-                    let c325: T = ::mpc_runtime::Scalar::powi(c21, 2i32);
+                    let c325: T = c21 * c21;
                     let c326: T = c268 + c325;
                     let c327: T = c122 * c308;
                     let c328: T = c271 + c327;
@@ -5121,7 +5207,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
                     let c332: T = c275 + c331;
                     let c333: T = c21 * c122;
                     let c334: T = c277 + c333;
-                    let c335: T = ::mpc_runtime::Scalar::powi(c122, 2i32);
+                    let c335: T = c122 * c122;
                     let c336: T = c279 + c335;
                     let c337: T = c23 * c308;
                     let c338: T = c282 + c337;
@@ -5133,7 +5219,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
                     let c344: T = c288 + c343;
                     let c345: T = c23 * c122;
                     let c346: T = c290 + c345;
-                    let c347: T = ::mpc_runtime::Scalar::powi(c23, 2i32);
+                    let c347: T = c23 * c23;
                     let c348: T = c292 + c347;
                     let c349: T = c124 * c308;
                     let c350: T = c295 + c349;
@@ -5147,7 +5233,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
                     let c358: T = c303 + c357;
                     let c359: T = c23 * c124;
                     let c360: T = c305 + c359;
-                    let c361: T = ::mpc_runtime::Scalar::powi(c124, 2i32);
+                    let c361: T = c124 * c124;
                     let c362: T = c307 + c361;
                     self.sens[0usize][0usize] = c74;
                     self.sens[0usize][1usize] = c78;
@@ -5259,16 +5345,28 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
         y_rows: &[T; 0usize],
     ) -> T {
         let hz = self.qp.hessian_times(z);
+        let grad: [T; 6usize] = ::core::array::from_fn(|i| hz[i] + self.qp.g[i]);
+        self.kkt_residual_with(&grad, z, y_bounds, y_rows)
+    }
+    /// [`Self::kkt_residual`] with the objective's gradient `grad` at `z` given.
+    #[allow(clippy::all)]
+    fn kkt_residual_with(
+        &self,
+        grad: &[T; 6usize],
+        z: &[T; 6usize],
+        y_bounds: &[T; 6usize],
+        y_rows: &[T; 0usize],
+    ) -> T {
         let mut grad_norm = <T as ::mpc_runtime::Real>::ONE;
         let mut stat = <T as ::mpc_runtime::Real>::ZERO;
         let mut compl = <T as ::mpc_runtime::Real>::ZERO;
         let mut primal = <T as ::mpc_runtime::Real>::ZERO;
         let mut residual: [T; 6usize] = ::core::array::from_fn(|i| {
-            hz[i] + self.qp.g[i] + y_bounds[i]
+            grad[i] + y_bounds[i]
         });
         self.qp.add_rows_transpose_times(y_rows, &mut residual);
         for i in 0..6usize {
-            let gi = hz[i] + self.qp.g[i];
+            let gi = grad[i];
             grad_norm = ::mpc_runtime::Real::max(
                 grad_norm,
                 ::mpc_runtime::Real::abs(gi),
@@ -5398,12 +5496,25 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
         params: &UnicycleLoopedParams<T>,
     ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
         Self::check(state, reference, params)?;
+        self.value_and_gradient(state, moves, reference, params).map(|(_, g)| g)
+    }
+    /// [`Self::objective`] and [`Self::objective_gradient`] in one pass (the
+    /// arguments checked by the caller).
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    fn value_and_gradient(
+        &mut self,
+        state: &UnicycleLoopedState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &UnicycleLoopedReference<T>,
+        params: &UnicycleLoopedParams<T>,
+    ) -> Result<(T, [T; 6usize]), ::mpc_runtime::mpc::SolveError> {
         let finite = |v: &[T]| {
             v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
         };
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
         let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..15usize {
@@ -5414,6 +5525,13 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
             );
             self.jac[k] = jac;
             let (obs, obs_jac) = UnicycleLooped::observe(&next, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            let e = obs[1usize] - reference.track[k][1usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            let e = obs[2usize] - reference.track[k][2usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(0.5) * e * e;
+            if k + 1 == 15usize {}
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
             self.obs[k] = obs;
@@ -5525,10 +5643,26 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
                         * (moves[j][1usize] - previous);
             }
         }
+        for j in 0..3usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+        }
+        for j in 0..3usize {
+            let e = moves[j][1usize] - uref[1usize];
+            let d = moves[j][1usize]
+                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+        }
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
-        Ok(grad)
+        Ok((cost, grad))
     }
     ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
     #[allow(clippy::all, unused_variables, unused_mut)]

@@ -481,8 +481,8 @@ fn hessian_gap<const N: usize>(
 
 /// `sqp(hessian = exact)` takes the objective's own Hessian: at the answers of random
 /// obstacle steps (looped condensing, RK4, six moves: the Jacobi floor) and of the
-/// re-planner along scenario A (unrolled, two moves: the closed form), the QP's Hessian is
-/// central differences of the emitted gradient (itself checked against differences of the
+/// re-planner along scenario A (unrolled, two moves: the closed form), the QP's Hessian there
+/// (`qp_at`) is central differences of the emitted gradient (itself checked against differences of the
 /// objective in `emitted_objective_and_gradient`).
 #[test]
 fn exact_hessians_are_the_objectives() {
@@ -535,8 +535,10 @@ fn exact_hessians_are_the_objectives() {
             if step.status != Status::Converged || step.bound_projection > 1e-12 {
                 return Ok(());
             }
-            let h: [[f64; 6]; 6] = std::array::from_fn(|i| std::array::from_fn(|j| c.qp().h[i][j]));
             let moves: [f64; 6] = std::array::from_fn(|i| step.moves[i / 2].to_array()[i % 2]);
+            let at = std::array::from_fn(|j| [moves[2 * j], moves[2 * j + 1]]);
+            let qp = c.qp_at(&state, &at, &reference, &params).unwrap();
+            let h: [[f64; 6]; 6] = std::array::from_fn(|i| std::array::from_fn(|j| qp.h[i][j]));
             let mut gradient = |u: &[f64; 6]| {
                 let m = std::array::from_fn(|j| [u[2 * j], u[2 * j + 1]]);
                 g.objective_gradient(&state, &m, &reference, &params)
@@ -563,8 +565,11 @@ fn exact_hessians_are_the_objectives() {
         if step.bound_projection > 1e-12 {
             continue;
         }
-        let h = c.qp().h;
         let moves = [step.moves[0].r, step.moves[1].r];
+        let h = c
+            .qp_at(&r.state, &[[moves[0]], [moves[1]]], &r.reference, &r.params)
+            .unwrap()
+            .h;
         let mut gradient = |u: &[f64; 2]| {
             g.objective_gradient(&r.state, &[[u[0]], [u[1]]], &r.reference, &r.params)
                 .unwrap()

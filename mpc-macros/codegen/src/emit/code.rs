@@ -109,6 +109,11 @@ pub fn straight_line(
                     Binary::Max => quote!(#scalar::max(#a, #b)),
                 }
             }
+            // A square as the product itself (what the general power reduces to).
+            Node::Powi(a, 2) => {
+                let a = arg(a);
+                quote!(#a * #a)
+            }
             Node::Powi(a, n) => {
                 let a = arg(a);
                 quote!(#scalar::powi(#a, #n))

@@ -182,7 +182,7 @@ pub struct PenaltyFunction {
     pub code: StraightLine,
     /// The value alone (for the objective).
     pub value: StraightLine,
-    /// The gradient alone (for the objective's gradient).
+    /// The value and the gradient (for the objective's gradient).
     pub gradient: StraightLine,
     /// The states it depends on.
     pub args: Vec<usize>,
@@ -263,7 +263,15 @@ impl ModelFunctions {
                     PenaltyFunction {
                         code: straight_line(g, &outputs, &s, "t", &arg_from(first)),
                         value: straight_line(g, &[d.value], &s, "t", &arg_from(first)),
-                        gradient: straight_line(g, &d.grad, &s, "t", &arg_from(first)),
+                        gradient: straight_line(
+                            g,
+                            &std::iter::once(d.value)
+                                .chain(d.grad.iter().copied())
+                                .collect::<Vec<_>>(),
+                            &s,
+                            "t",
+                            &arg_from(first),
+                        ),
                         args: d.args.clone(),
                         array: p.over.clone(),
                         fields: d.fields.len(),
@@ -378,8 +386,8 @@ impl ModelFunctions {
             let (vb, vv) = (&pf.value.body, &pf.value.values[0]);
             let vdoc = format!("Penalty {j}'s value alone (what the objective sums).");
             let gname = format_ident!("penalty{}_gradient", j);
-            let (gb, gv) = (&pf.gradient.body, &pf.gradient.values);
-            let gdoc = format!("Penalty {j}'s gradient alone (what the objective's gradient sums).");
+            let (gb, gv0, gvr) = (&pf.gradient.body, &pf.gradient.values[0], &pf.gradient.values[1..]);
+            let gdoc = format!("Penalty {j}'s value and gradient (what the objective's gradient sums), without its Hessian.");
             quote! {
                 #[doc = #doc]
                 #allow
@@ -397,9 +405,9 @@ impl ModelFunctions {
 
                 #[doc = #gdoc]
                 #allow
-                pub fn #gname<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np], e: &[S; #nf]) -> [S; #na] {
+                pub fn #gname<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np], e: &[S; #nf]) -> (S, [S; #na]) {
                     #gb
-                    [ #( #gv ),* ]
+                    (#gv0, [ #( #gvr ),* ])
                 }
             }
         });

@@ -894,7 +894,8 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
         adjoint_penalty_stage.extend(quote! {
             let mut g = [#zero; #na];
             for e in #entries {
-                let grad = #name::#gname(&next, &p, &e);
+                let (value, grad) = #name::#gname(&next, &p, &e);
+                cost += value;
                 for i in 0..#na { g[i] += grad[i]; }
             }
             finite_model = finite_model & finite(&g);
@@ -943,6 +944,37 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
         Mode::Sqp { max_iter, tol } => (max_iter, tol, true),
         _ => (1, 0.0, false),
     };
+    // Without soft rows, the KKT residual at a point needs only the objective's gradient
+    // there (the box and the increment rows do not move with the linearisation): after a
+    // step short enough for the Newton model to have been accurate, the SQP checks that
+    // first, by the adjoint, and linearises only if the point is not optimal yet. "Short":
+    // at most 100 sqrt(tol) relative, measured on the re-planner's scenario-A solves
+    // (callgrind, `solve_loop replanner`): 58.6 million instructions without the check, 55.0
+    // with 1 sqrt(tol), 53.3 with 10, 52.4 with 100, 54.6 with 1,000, 61.8 checking always.
+    let gradient_first_step = constant(&quote!(T), 100.0 * tol.sqrt());
+    let gradient_first = (nsoft == 0 && line_search).then(|| {
+        let tol = constant(&quote!(T), tol);
+        quote! {
+            let step_size = (0..#nuc).fold(#zero, |m, c| #real::max(m, #real::abs(self.z[c] - start[c])));
+            let scale = (0..#nuc).fold(<T as #real>::ONE, |m, c| #real::max(m, #real::abs(start[c])));
+            if step_size <= #gradient_first_step * scale {
+                let trial: [T; #nuc] = ::core::array::from_fn(|c| self.z[c]);
+                if let Ok((f, grad)) = self.value_and_gradient(state, &to_moves(&trial), reference, params) {
+                    if enough(f, <T as #real>::ONE) {
+                        let r = self.kkt_residual_with(&grad, &trial, &self.y_bounds, &self.y_rows);
+                        if r <= #tol {
+                            self.ubar = trial;
+                            merit = f;
+                            step_length = <T as #real>::ONE;
+                            kkt = r;
+                            converged = true;
+                            break;
+                        }
+                    }
+                }
+            }
+        }
+    });
     let tol = constant(&quote!(T), tol);
     let how = match model.mode {
         Mode::Qp => "solves the QP of the linear model exactly".to_string(),
@@ -1084,6 +1116,17 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 &self.qp
             }
 
+            /// The QP a solve would build at `moves`: the model linearised and condensed along
+            /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+            /// at the iterate before its answer when it stopped on the gradient alone).
+            /// Changes the linearisation, not the moves or the warm start.
+            pub fn qp_at(&mut self, state: &#state<T>, moves: &[[T; #nu]; #nc], reference: &#reference<T>, params: &#params<T>) -> Result<&#rt::qp::QpProblem<T, #n, #m>, #rt::mpc::SolveError> {
+                Self::check(state, reference, params)?;
+                self.ubar.copy_from_slice(moves.as_flattened());
+                self.linearize_at(state, reference, params)?;
+                Ok(&self.qp)
+            }
+
             /// `Err` for a non-finite argument.
             fn check(state: &#state<T>, reference: &#reference<T>, params: &#params<T>) -> Result<(), #rt::mpc::SolveError> {
                 use #rt::mpc::{Argument, SolveError};
@@ -1172,14 +1215,21 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
             #[allow(clippy::all)]
             fn kkt_residual(&self, z: &[T; #n], y_bounds: &[T; #n], y_rows: &[T; #m]) -> T {
                 let hz = self.qp.hessian_times(z);
+                let grad: [T; #n] = ::core::array::from_fn(|i| hz[i] + self.qp.g[i]);
+                self.kkt_residual_with(&grad, z, y_bounds, y_rows)
+            }
+
+            /// [`Self::kkt_residual`] with the objective's gradient `grad` at `z` given.
+            #[allow(clippy::all)]
+            fn kkt_residual_with(&self, grad: &[T; #n], z: &[T; #n], y_bounds: &[T; #n], y_rows: &[T; #m]) -> T {
                 let mut grad_norm = <T as #real>::ONE;
                 let mut stat = #zero;
                 let mut compl = #zero;
                 let mut primal = #zero;
-                let mut residual: [T; #n] = ::core::array::from_fn(|i| hz[i] + self.qp.g[i] + y_bounds[i]);
+                let mut residual: [T; #n] = ::core::array::from_fn(|i| grad[i] + y_bounds[i]);
                 self.qp.add_rows_transpose_times(y_rows, &mut residual);
                 for i in 0..#n {
-                    let gi = hz[i] + self.qp.g[i];
+                    let gi = grad[i];
                     grad_norm = #real::max(grad_norm, #real::abs(gi));
                     stat = #real::max(stat, #real::abs(residual[i]));
                     let (lb, ub, y) = (self.qp.lb[i], self.qp.ub[i], y_bounds[i]);
@@ -1232,16 +1282,28 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
             #[allow(clippy::all, unused_variables, unused_mut)]
             pub fn objective_gradient(&mut self, state: &#state<T>, moves: &[[T; #nu]; #nc], reference: &#reference<T>, params: &#params<T>) -> Result<[T; #nuc], #rt::mpc::SolveError> {
                 Self::check(state, reference, params)?;
+                self.value_and_gradient(state, moves, reference, params).map(|(_, g)| g)
+            }
+
+            /// [`Self::objective`] and [`Self::objective_gradient`] in one pass (the
+            /// arguments checked by the caller).
+            #[allow(clippy::all, unused_variables, unused_mut)]
+            fn value_and_gradient(&mut self, state: &#state<T>, moves: &[[T; #nu]; #nc], reference: &#reference<T>, params: &#params<T>) -> Result<(T, [T; #nuc]), #rt::mpc::SolveError> {
                 let finite = |v: &[T]| v.iter().fold(true, |ok, x| ok & #real::is_finite(*x));
                 let p = params.scalars();
                 let uref = reference.input.to_array();
                 let uprev = reference.previous_input.to_array();
+                let mut cost = #zero;
                 let mut finite_model = true;
                 self.xbar[0] = state.to_array();
                 for k in 0..#np {
                     let (next, jac) = #name::linearize(&self.xbar[k], &moves[k.min(#last_move)], &p);
                     self.jac[k] = jac;
                     let (obs, obs_jac) = #name::observe(&next, &p);
+                    #stage_cost
+                    if k + 1 == #np {
+                        #terminal_cost
+                    }
                     finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs) & finite(&obs_jac);
                     self.obs[k] = obs;
                     self.obs_jac[k] = obs_jac;
@@ -1284,10 +1346,11 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                     });
                 }
                 #move_gradient
+                #move_cost
                 if !finite(&grad) {
                     return Err(#rt::mpc::SolveError::ModelNonFinite);
                 }
-                Ok(grad)
+                Ok((cost, grad))
             }
 
             #[doc = #solve_doc]
@@ -1368,6 +1431,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                     let enough = |trial_merit: T, alpha: T| {
                         trial_merit <= merit - T::from_f64(1e-4) * alpha * predicted || predicted <= small
                     };
+                    #gradient_first
                     // The full step is linearised at once: its objective comes with the
                     // linearisation, which the next iteration needs when the step is taken
                     // (the common case).

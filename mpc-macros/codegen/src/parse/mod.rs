@@ -20,7 +20,7 @@
 //!             | "solver" Ident [ "(" option { "," option } ")" ] ";"
 //!             | "unroll" ( "always" | "never" ) ";"   (default: by the instance's size)
 //! runtime     = Ident [ "[" int "]" "{" names "}" ]       (a value, or an array of records)
-//! option      = Ident "=" number
+//! option      = Ident "=" number | "hessian" "=" ( "exact" | "gauss_newton" )   (sqp only)
 //! term        = Ident [ "[" names "]" ] "weight" weights ";"   (track, terminal, input, ...)
 //!             | "penalty" [ "for" Ident "in" Ident ] ":" expr ";"
 //!                           (a stage penalty on x_1..x_Np, summed over an array's entries)
