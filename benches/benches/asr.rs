@@ -162,18 +162,19 @@ fn replanner_step(c: &mut Criterion) {
         .map(|t| (*t, worst_at(*t)))
         .find(|(_, worst)| *worst <= 1e-6)
         .expect("PANOC reaches the generated optimum at some tolerance");
-    // The evaluations each method makes per solve: PANOC's objectives and gradients (a
-    // gradient is one linearisation), the SQP's linearisations (one per iteration and one
-    // to start).
+    // The evaluations each method makes per solve: PANOC's objectives and gradients (each
+    // gradient one adjoint pass), the SQP's iterations (each a QP on a linearisation; the
+    // solve linearises once to start and after each iteration, or evaluates the gradient
+    // alone when that shows convergence).
     calls.set([0; 2]);
     worst_at(tolerance);
     let [costs, gradients] = calls.get();
-    let linearisations: usize = periods.iter().map(|p| p.replan.step.iterations + 1).sum();
+    let iterations: usize = periods.iter().map(|p| p.replan.step.iterations).sum();
     eprintln!(
-        "replanner_step: PANOC at tolerance {tolerance:e}, worst distance to the generated answer {worst:.1e}; per solve PANOC {:.1} objectives and {:.1} gradients, the SQP {:.1} linearisations",
+        "replanner_step: PANOC at tolerance {tolerance:e}, worst distance to the generated answer {worst:.1e}; per solve PANOC {:.1} objectives and {:.1} gradients, the SQP {:.2} iterations",
         costs as f64 / n,
         gradients as f64 / n,
-        linearisations as f64 / n
+        iterations as f64 / n
     );
     let mut cache = PANOCCache::new(AsrReplanner::MOVES, tolerance, 5);
     let mut g = c.benchmark_group("replanner_step");
