@@ -2603,1463 +2603,1465 @@ impl AsrTracker {
         let t1608: S = t1606 + t1607;
         let t1609: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1608;
         let t1610: S = t1609 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1614: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1602;
-        let t1615: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1610;
-        let t1616: S = t656
+        let t1615: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1602;
+        let t1616: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1610;
+        let t1617: S = t656
             * <S as ::mpc_runtime::Scalar>::constant(-0.0011904761904761908);
-        let t1617: S = t77 * t1614;
-        let t1618: S = t74 * t1616;
-        let t1619: S = t1617 + t1618;
-        let t1620: S = t77
+        let t1618: S = t77 * t1615;
+        let t1619: S = t74 * t1617;
+        let t1620: S = t1618 + t1619;
+        let t1621: S = t77
             * <S as ::mpc_runtime::Scalar>::constant(-0.0011904761904761908);
-        let t1621: S = t79 * t1614;
-        let t1622: S = t74 * t1620;
-        let t1623: S = t1621 + t1622;
-        let t1624: S = -t1614;
-        let t1625: S = if ::mpc_runtime::Scalar::value(t74)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1614
-        } else {
-            t1624
-        };
-        let t1626: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1625;
-        let t1627: S = t83 * t1614;
-        let t1628: S = t74 * t1626;
-        let t1629: S = t1627 + t1628;
-        let t1630: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1629;
-        let t1631: S = t1630 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1632: S = -t1615;
-        let t1633: S = if ::mpc_runtime::Scalar::value(t76)
+        let t1622: S = t79 * t1615;
+        let t1623: S = t74 * t1621;
+        let t1624: S = t1622 + t1623;
+        let t1625: S = -t1615;
+        let t1626: S = if ::mpc_runtime::Scalar::value(t74)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
             t1615
         } else {
-            t1632
+            t1625
         };
-        let t1634: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1633;
-        let t1635: S = t89 * t1615;
-        let t1636: S = t76 * t1634;
-        let t1637: S = t1635 + t1636;
-        let t1638: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1637;
-        let t1639: S = t1638 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1642: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1615;
-        let t1643: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1631;
-        let t1644: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1639;
-        let t1645: S = t659 * t1642;
-        let t1646: S = t104 * t1643;
-        let t1647: S = t101 * t1645;
-        let t1648: S = t1646 + t1647;
-        let t1649: S = t104 * t1642;
-        let t1650: S = t106 * t1643;
-        let t1651: S = t101 * t1649;
-        let t1652: S = t1650 + t1651;
-        let t1653: S = -t1643;
-        let t1654: S = if ::mpc_runtime::Scalar::value(t101)
+        let t1627: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1626;
+        let t1628: S = t83 * t1615;
+        let t1629: S = t74 * t1627;
+        let t1630: S = t1628 + t1629;
+        let t1631: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1630;
+        let t1632: S = t1631 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1633: S = -t1616;
+        let t1634: S = if ::mpc_runtime::Scalar::value(t76)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1643
+            t1616
         } else {
-            t1653
+            t1633
         };
-        let t1655: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1654;
-        let t1656: S = t110 * t1643;
-        let t1657: S = t101 * t1655;
-        let t1658: S = t1656 + t1657;
-        let t1659: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1658;
-        let t1660: S = t1659 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1661: S = -t1644;
-        let t1662: S = if ::mpc_runtime::Scalar::value(t103)
+        let t1635: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1634;
+        let t1636: S = t89 * t1616;
+        let t1637: S = t76 * t1635;
+        let t1638: S = t1636 + t1637;
+        let t1639: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1638;
+        let t1640: S = t1639 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1644: S = t1610 * <S as ::mpc_runtime::Scalar>::constant(0.00005);
+        let t1645: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1632;
+        let t1646: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1640;
+        let t1647: S = t659 * t1644;
+        let t1648: S = t104 * t1645;
+        let t1649: S = t101 * t1647;
+        let t1650: S = t1648 + t1649;
+        let t1651: S = t104 * t1644;
+        let t1652: S = t106 * t1645;
+        let t1653: S = t101 * t1651;
+        let t1654: S = t1652 + t1653;
+        let t1655: S = -t1645;
+        let t1656: S = if ::mpc_runtime::Scalar::value(t101)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1644
+            t1645
         } else {
-            t1661
+            t1655
         };
-        let t1663: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1662;
-        let t1664: S = t116 * t1644;
-        let t1665: S = t103 * t1663;
-        let t1666: S = t1664 + t1665;
-        let t1667: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1666;
-        let t1668: S = t1667 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1669: S = t1593 + t1619;
-        let t1670: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1669;
-        let t1671: S = t1648 + t1670;
-        let t1672: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1671;
-        let t1673: S = t1594 + t1623;
-        let t1674: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1673;
-        let t1675: S = t1652 + t1674;
-        let t1676: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1675;
-        let t1677: S = <S as ::mpc_runtime::Scalar>::constant(-0.23809523809523814)
-            + t1615;
-        let t1678: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1677;
-        let t1679: S = t1644 + t1678;
-        let t1680: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1679;
-        let t1681: S = t1602 + t1631;
-        let t1682: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1681;
-        let t1683: S = <S as ::mpc_runtime::Scalar>::constant(2.3741690408357075)
-            + t1682;
-        let t1684: S = t1660 + t1683;
-        let t1685: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1684;
-        let t1686: S = t1610 + t1639;
-        let t1687: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1686;
-        let t1688: S = <S as ::mpc_runtime::Scalar>::constant(-47.61904761904763)
-            + t1687;
-        let t1689: S = t1668 + t1688;
-        let t1690: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1689;
-        let t1691: S = t666 * t1680;
-        let t1692: S = t152 * t1685;
-        let t1693: S = t145 * t1691;
-        let t1694: S = t1692 + t1693;
-        let t1695: S = t152 * t1680;
-        let t1696: S = t154 * t1685;
-        let t1697: S = t145 * t1695;
-        let t1698: S = t1696 + t1697;
-        let t1699: S = -t1685;
-        let t1700: S = if ::mpc_runtime::Scalar::value(t145)
+        let t1657: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1656;
+        let t1658: S = t110 * t1645;
+        let t1659: S = t101 * t1657;
+        let t1660: S = t1658 + t1659;
+        let t1661: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1660;
+        let t1662: S = t1661 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1663: S = -t1646;
+        let t1664: S = if ::mpc_runtime::Scalar::value(t103)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1685
+            t1646
         } else {
-            t1699
+            t1663
         };
-        let t1701: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1700;
-        let t1702: S = t158 * t1685;
-        let t1703: S = t145 * t1701;
-        let t1704: S = t1702 + t1703;
-        let t1705: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1704;
-        let t1706: S = t1705 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1707: S = -t1690;
-        let t1708: S = if ::mpc_runtime::Scalar::value(t151)
+        let t1665: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1664;
+        let t1666: S = t116 * t1646;
+        let t1667: S = t103 * t1665;
+        let t1668: S = t1666 + t1667;
+        let t1669: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1668;
+        let t1670: S = t1669 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1671: S = t1593 + t1620;
+        let t1672: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1671;
+        let t1673: S = t1650 + t1672;
+        let t1674: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1673;
+        let t1675: S = t1594 + t1624;
+        let t1676: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1675;
+        let t1677: S = t1654 + t1676;
+        let t1678: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1677;
+        let t1679: S = <S as ::mpc_runtime::Scalar>::constant(-0.23809523809523814)
+            + t1616;
+        let t1680: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1679;
+        let t1681: S = t1646 + t1680;
+        let t1682: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1681;
+        let t1683: S = t1602 + t1632;
+        let t1684: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1683;
+        let t1685: S = <S as ::mpc_runtime::Scalar>::constant(2.3741690408357075)
+            + t1684;
+        let t1686: S = t1662 + t1685;
+        let t1687: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1686;
+        let t1688: S = t1610 + t1640;
+        let t1689: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1688;
+        let t1690: S = <S as ::mpc_runtime::Scalar>::constant(-47.61904761904763)
+            + t1689;
+        let t1691: S = t1670 + t1690;
+        let t1692: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1691;
+        let t1693: S = t666 * t1682;
+        let t1694: S = t152 * t1687;
+        let t1695: S = t145 * t1693;
+        let t1696: S = t1694 + t1695;
+        let t1697: S = t152 * t1682;
+        let t1698: S = t154 * t1687;
+        let t1699: S = t145 * t1697;
+        let t1700: S = t1698 + t1699;
+        let t1701: S = -t1687;
+        let t1702: S = if ::mpc_runtime::Scalar::value(t145)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1690
+            t1687
         } else {
-            t1707
+            t1701
         };
-        let t1709: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1708;
-        let t1710: S = t164 * t1690;
-        let t1711: S = t151 * t1709;
-        let t1712: S = t1710 + t1711;
-        let t1713: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1712;
-        let t1714: S = t1713 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1719: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1690;
-        let t1720: S = t1680 + t1719;
-        let t1721: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1706;
-        let t1722: S = t1685 + t1721;
-        let t1723: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1714;
-        let t1724: S = t1690 + t1723;
-        let t1725: S = t671 * t1720;
-        let t1726: S = t178 * t1722;
-        let t1727: S = t175 * t1725;
-        let t1728: S = t1726 + t1727;
-        let t1729: S = t178 * t1720;
-        let t1730: S = t180 * t1722;
-        let t1731: S = t175 * t1729;
-        let t1732: S = t1730 + t1731;
-        let t1733: S = -t1722;
-        let t1734: S = if ::mpc_runtime::Scalar::value(t175)
+        let t1703: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1702;
+        let t1704: S = t158 * t1687;
+        let t1705: S = t145 * t1703;
+        let t1706: S = t1704 + t1705;
+        let t1707: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1706;
+        let t1708: S = t1707 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1709: S = -t1692;
+        let t1710: S = if ::mpc_runtime::Scalar::value(t151)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1722
+            t1692
         } else {
-            t1733
+            t1709
         };
-        let t1735: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1734;
-        let t1736: S = t184 * t1722;
-        let t1737: S = t175 * t1735;
-        let t1738: S = t1736 + t1737;
-        let t1739: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1738;
-        let t1740: S = t1739 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1741: S = -t1724;
-        let t1742: S = if ::mpc_runtime::Scalar::value(t177)
+        let t1711: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1710;
+        let t1712: S = t164 * t1692;
+        let t1713: S = t151 * t1711;
+        let t1714: S = t1712 + t1713;
+        let t1715: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1714;
+        let t1716: S = t1715 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1722: S = t1691
+            * <S as ::mpc_runtime::Scalar>::constant(0.000008333333333333334);
+        let t1723: S = t1682 + t1722;
+        let t1724: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1708;
+        let t1725: S = t1687 + t1724;
+        let t1726: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1716;
+        let t1727: S = t1692 + t1726;
+        let t1728: S = t671 * t1723;
+        let t1729: S = t178 * t1725;
+        let t1730: S = t175 * t1728;
+        let t1731: S = t1729 + t1730;
+        let t1732: S = t178 * t1723;
+        let t1733: S = t180 * t1725;
+        let t1734: S = t175 * t1732;
+        let t1735: S = t1733 + t1734;
+        let t1736: S = -t1725;
+        let t1737: S = if ::mpc_runtime::Scalar::value(t175)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1724
+            t1725
         } else {
-            t1741
+            t1736
         };
-        let t1743: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1742;
-        let t1744: S = t190 * t1724;
-        let t1745: S = t177 * t1743;
-        let t1746: S = t1744 + t1745;
-        let t1747: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1746;
-        let t1748: S = t1747 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1753: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1724;
-        let t1754: S = t1680 + t1753;
-        let t1755: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1740;
-        let t1756: S = t1685 + t1755;
-        let t1757: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1748;
-        let t1758: S = t1690 + t1757;
-        let t1759: S = t676 * t1754;
-        let t1760: S = t204 * t1756;
-        let t1761: S = t201 * t1759;
-        let t1762: S = t1760 + t1761;
-        let t1763: S = t204 * t1754;
-        let t1764: S = t206 * t1756;
-        let t1765: S = t201 * t1763;
-        let t1766: S = t1764 + t1765;
-        let t1767: S = -t1756;
-        let t1768: S = if ::mpc_runtime::Scalar::value(t201)
+        let t1738: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1737;
+        let t1739: S = t184 * t1725;
+        let t1740: S = t175 * t1738;
+        let t1741: S = t1739 + t1740;
+        let t1742: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1741;
+        let t1743: S = t1742 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1744: S = -t1727;
+        let t1745: S = if ::mpc_runtime::Scalar::value(t177)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1756
+            t1727
         } else {
-            t1767
+            t1744
         };
-        let t1769: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1768;
-        let t1770: S = t210 * t1756;
-        let t1771: S = t201 * t1769;
-        let t1772: S = t1770 + t1771;
-        let t1773: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1772;
-        let t1774: S = t1773 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1775: S = -t1758;
-        let t1776: S = if ::mpc_runtime::Scalar::value(t203)
+        let t1746: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1745;
+        let t1747: S = t190 * t1727;
+        let t1748: S = t177 * t1746;
+        let t1749: S = t1747 + t1748;
+        let t1750: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1749;
+        let t1751: S = t1750 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1756: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1727;
+        let t1757: S = t1682 + t1756;
+        let t1758: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1743;
+        let t1759: S = t1687 + t1758;
+        let t1760: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1751;
+        let t1761: S = t1692 + t1760;
+        let t1762: S = t676 * t1757;
+        let t1763: S = t204 * t1759;
+        let t1764: S = t201 * t1762;
+        let t1765: S = t1763 + t1764;
+        let t1766: S = t204 * t1757;
+        let t1767: S = t206 * t1759;
+        let t1768: S = t201 * t1766;
+        let t1769: S = t1767 + t1768;
+        let t1770: S = -t1759;
+        let t1771: S = if ::mpc_runtime::Scalar::value(t201)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1758
+            t1759
         } else {
-            t1775
+            t1770
         };
-        let t1777: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1776;
-        let t1778: S = t216 * t1758;
-        let t1779: S = t203 * t1777;
-        let t1780: S = t1778 + t1779;
-        let t1781: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1780;
-        let t1782: S = t1781 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1787: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1758;
-        let t1788: S = t1680 + t1787;
-        let t1789: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1774;
-        let t1790: S = t1685 + t1789;
-        let t1791: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1782;
-        let t1792: S = t1690 + t1791;
-        let t1793: S = t681 * t1788;
-        let t1794: S = t230 * t1790;
-        let t1795: S = t227 * t1793;
-        let t1796: S = t1794 + t1795;
-        let t1797: S = t230 * t1788;
-        let t1798: S = t232 * t1790;
-        let t1799: S = t227 * t1797;
-        let t1800: S = t1798 + t1799;
-        let t1801: S = -t1790;
-        let t1802: S = if ::mpc_runtime::Scalar::value(t227)
+        let t1772: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1771;
+        let t1773: S = t210 * t1759;
+        let t1774: S = t201 * t1772;
+        let t1775: S = t1773 + t1774;
+        let t1776: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1775;
+        let t1777: S = t1776 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1778: S = -t1761;
+        let t1779: S = if ::mpc_runtime::Scalar::value(t203)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1790
+            t1761
         } else {
-            t1801
+            t1778
         };
-        let t1803: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1802;
-        let t1804: S = t236 * t1790;
-        let t1805: S = t227 * t1803;
-        let t1806: S = t1804 + t1805;
-        let t1807: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1806;
-        let t1808: S = t1807 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1809: S = -t1792;
-        let t1810: S = if ::mpc_runtime::Scalar::value(t229)
+        let t1780: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1779;
+        let t1781: S = t216 * t1761;
+        let t1782: S = t203 * t1780;
+        let t1783: S = t1781 + t1782;
+        let t1784: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1783;
+        let t1785: S = t1784 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1790: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1761;
+        let t1791: S = t1682 + t1790;
+        let t1792: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1777;
+        let t1793: S = t1687 + t1792;
+        let t1794: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1785;
+        let t1795: S = t1692 + t1794;
+        let t1796: S = t681 * t1791;
+        let t1797: S = t230 * t1793;
+        let t1798: S = t227 * t1796;
+        let t1799: S = t1797 + t1798;
+        let t1800: S = t230 * t1791;
+        let t1801: S = t232 * t1793;
+        let t1802: S = t227 * t1800;
+        let t1803: S = t1801 + t1802;
+        let t1804: S = -t1793;
+        let t1805: S = if ::mpc_runtime::Scalar::value(t227)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1792
+            t1793
         } else {
-            t1809
+            t1804
         };
-        let t1811: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1810;
-        let t1812: S = t242 * t1792;
-        let t1813: S = t229 * t1811;
-        let t1814: S = t1812 + t1813;
-        let t1815: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1814;
-        let t1816: S = t1815 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1817: S = t1728 + t1762;
-        let t1818: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1817;
-        let t1819: S = t1694 + t1818;
-        let t1820: S = t1796 + t1819;
-        let t1821: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1820;
-        let t1822: S = t1672 + t1821;
-        let t1823: S = t1732 + t1766;
-        let t1824: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1823;
-        let t1825: S = t1698 + t1824;
-        let t1826: S = t1800 + t1825;
-        let t1827: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1826;
-        let t1828: S = t1676 + t1827;
-        let t1829: S = t1724 + t1758;
-        let t1830: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1829;
-        let t1831: S = t1690 + t1830;
-        let t1832: S = t1792 + t1831;
-        let t1833: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1832;
-        let t1834: S = t1680 + t1833;
-        let t1835: S = t1740 + t1774;
-        let t1836: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1835;
-        let t1837: S = t1706 + t1836;
-        let t1838: S = t1808 + t1837;
-        let t1839: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1838;
-        let t1840: S = t1685 + t1839;
-        let t1841: S = t1748 + t1782;
-        let t1842: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1841;
-        let t1843: S = t1714 + t1842;
-        let t1844: S = t1816 + t1843;
-        let t1845: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1844;
-        let t1846: S = t1690 + t1845;
-        let t1847: S = t690 * t1834;
-        let t1848: S = t276 * t1840;
-        let t1849: S = t269 * t1847;
-        let t1850: S = t1848 + t1849;
-        let t1851: S = t276 * t1834;
-        let t1852: S = t278 * t1840;
-        let t1853: S = t269 * t1851;
-        let t1854: S = t1852 + t1853;
-        let t1855: S = -t1840;
-        let t1856: S = if ::mpc_runtime::Scalar::value(t269)
+        let t1806: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1805;
+        let t1807: S = t236 * t1793;
+        let t1808: S = t227 * t1806;
+        let t1809: S = t1807 + t1808;
+        let t1810: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1809;
+        let t1811: S = t1810 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1812: S = -t1795;
+        let t1813: S = if ::mpc_runtime::Scalar::value(t229)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1840
+            t1795
         } else {
-            t1855
+            t1812
         };
-        let t1857: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1856;
-        let t1858: S = t282 * t1840;
-        let t1859: S = t269 * t1857;
-        let t1860: S = t1858 + t1859;
-        let t1861: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1860;
-        let t1862: S = t1861 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1863: S = -t1846;
-        let t1864: S = if ::mpc_runtime::Scalar::value(t275)
+        let t1814: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1813;
+        let t1815: S = t242 * t1795;
+        let t1816: S = t229 * t1814;
+        let t1817: S = t1815 + t1816;
+        let t1818: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1817;
+        let t1819: S = t1818 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1820: S = t1731 + t1765;
+        let t1821: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1820;
+        let t1822: S = t1696 + t1821;
+        let t1823: S = t1799 + t1822;
+        let t1824: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1823;
+        let t1825: S = t1674 + t1824;
+        let t1826: S = t1735 + t1769;
+        let t1827: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1826;
+        let t1828: S = t1700 + t1827;
+        let t1829: S = t1803 + t1828;
+        let t1830: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1829;
+        let t1831: S = t1678 + t1830;
+        let t1832: S = t1727 + t1761;
+        let t1833: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1832;
+        let t1834: S = t1692 + t1833;
+        let t1835: S = t1795 + t1834;
+        let t1836: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1835;
+        let t1837: S = t1682 + t1836;
+        let t1838: S = t1743 + t1777;
+        let t1839: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1838;
+        let t1840: S = t1708 + t1839;
+        let t1841: S = t1811 + t1840;
+        let t1842: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1841;
+        let t1843: S = t1687 + t1842;
+        let t1844: S = t1751 + t1785;
+        let t1845: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1844;
+        let t1846: S = t1716 + t1845;
+        let t1847: S = t1819 + t1846;
+        let t1848: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1847;
+        let t1849: S = t1692 + t1848;
+        let t1850: S = t690 * t1837;
+        let t1851: S = t276 * t1843;
+        let t1852: S = t269 * t1850;
+        let t1853: S = t1851 + t1852;
+        let t1854: S = t276 * t1837;
+        let t1855: S = t278 * t1843;
+        let t1856: S = t269 * t1854;
+        let t1857: S = t1855 + t1856;
+        let t1858: S = -t1843;
+        let t1859: S = if ::mpc_runtime::Scalar::value(t269)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1846
+            t1843
         } else {
-            t1863
+            t1858
         };
-        let t1865: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1864;
-        let t1866: S = t288 * t1846;
-        let t1867: S = t275 * t1865;
-        let t1868: S = t1866 + t1867;
-        let t1869: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1868;
-        let t1870: S = t1869 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1875: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1846;
-        let t1876: S = t1834 + t1875;
-        let t1877: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1862;
-        let t1878: S = t1840 + t1877;
-        let t1879: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1870;
-        let t1880: S = t1846 + t1879;
-        let t1881: S = t695 * t1876;
-        let t1882: S = t302 * t1878;
-        let t1883: S = t299 * t1881;
-        let t1884: S = t1882 + t1883;
-        let t1885: S = t302 * t1876;
-        let t1886: S = t304 * t1878;
-        let t1887: S = t299 * t1885;
-        let t1888: S = t1886 + t1887;
-        let t1889: S = -t1878;
-        let t1890: S = if ::mpc_runtime::Scalar::value(t299)
+        let t1860: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1859;
+        let t1861: S = t282 * t1843;
+        let t1862: S = t269 * t1860;
+        let t1863: S = t1861 + t1862;
+        let t1864: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1863;
+        let t1865: S = t1864 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1866: S = -t1849;
+        let t1867: S = if ::mpc_runtime::Scalar::value(t275)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1878
+            t1849
         } else {
-            t1889
+            t1866
         };
-        let t1891: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1890;
-        let t1892: S = t308 * t1878;
-        let t1893: S = t299 * t1891;
-        let t1894: S = t1892 + t1893;
-        let t1895: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1894;
-        let t1896: S = t1895 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1897: S = -t1880;
-        let t1898: S = if ::mpc_runtime::Scalar::value(t301)
+        let t1868: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1867;
+        let t1869: S = t288 * t1849;
+        let t1870: S = t275 * t1868;
+        let t1871: S = t1869 + t1870;
+        let t1872: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1871;
+        let t1873: S = t1872 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1878: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1849;
+        let t1879: S = t1837 + t1878;
+        let t1880: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1865;
+        let t1881: S = t1843 + t1880;
+        let t1882: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1873;
+        let t1883: S = t1849 + t1882;
+        let t1884: S = t695 * t1879;
+        let t1885: S = t302 * t1881;
+        let t1886: S = t299 * t1884;
+        let t1887: S = t1885 + t1886;
+        let t1888: S = t302 * t1879;
+        let t1889: S = t304 * t1881;
+        let t1890: S = t299 * t1888;
+        let t1891: S = t1889 + t1890;
+        let t1892: S = -t1881;
+        let t1893: S = if ::mpc_runtime::Scalar::value(t299)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1880
+            t1881
         } else {
-            t1897
+            t1892
         };
-        let t1899: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1898;
-        let t1900: S = t314 * t1880;
-        let t1901: S = t301 * t1899;
-        let t1902: S = t1900 + t1901;
-        let t1903: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1902;
-        let t1904: S = t1903 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1909: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1880;
-        let t1910: S = t1834 + t1909;
-        let t1911: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1896;
-        let t1912: S = t1840 + t1911;
-        let t1913: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1904;
-        let t1914: S = t1846 + t1913;
-        let t1915: S = t700 * t1910;
-        let t1916: S = t328 * t1912;
-        let t1917: S = t325 * t1915;
-        let t1918: S = t1916 + t1917;
-        let t1919: S = t328 * t1910;
-        let t1920: S = t330 * t1912;
-        let t1921: S = t325 * t1919;
-        let t1922: S = t1920 + t1921;
-        let t1923: S = -t1912;
-        let t1924: S = if ::mpc_runtime::Scalar::value(t325)
+        let t1894: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1893;
+        let t1895: S = t308 * t1881;
+        let t1896: S = t299 * t1894;
+        let t1897: S = t1895 + t1896;
+        let t1898: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1897;
+        let t1899: S = t1898 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1900: S = -t1883;
+        let t1901: S = if ::mpc_runtime::Scalar::value(t301)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1912
+            t1883
         } else {
-            t1923
+            t1900
         };
-        let t1925: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1924;
-        let t1926: S = t334 * t1912;
-        let t1927: S = t325 * t1925;
-        let t1928: S = t1926 + t1927;
-        let t1929: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1928;
-        let t1930: S = t1929 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1931: S = -t1914;
-        let t1932: S = if ::mpc_runtime::Scalar::value(t327)
+        let t1902: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1901;
+        let t1903: S = t314 * t1883;
+        let t1904: S = t301 * t1902;
+        let t1905: S = t1903 + t1904;
+        let t1906: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1905;
+        let t1907: S = t1906 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1912: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1883;
+        let t1913: S = t1837 + t1912;
+        let t1914: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1899;
+        let t1915: S = t1843 + t1914;
+        let t1916: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1907;
+        let t1917: S = t1849 + t1916;
+        let t1918: S = t700 * t1913;
+        let t1919: S = t328 * t1915;
+        let t1920: S = t325 * t1918;
+        let t1921: S = t1919 + t1920;
+        let t1922: S = t328 * t1913;
+        let t1923: S = t330 * t1915;
+        let t1924: S = t325 * t1922;
+        let t1925: S = t1923 + t1924;
+        let t1926: S = -t1915;
+        let t1927: S = if ::mpc_runtime::Scalar::value(t325)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1914
+            t1915
         } else {
-            t1931
+            t1926
         };
-        let t1933: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1932;
-        let t1934: S = t340 * t1914;
-        let t1935: S = t327 * t1933;
-        let t1936: S = t1934 + t1935;
-        let t1937: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1936;
-        let t1938: S = t1937 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1943: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1914;
-        let t1944: S = t1834 + t1943;
-        let t1945: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1930;
-        let t1946: S = t1840 + t1945;
-        let t1947: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1938;
-        let t1948: S = t1846 + t1947;
-        let t1949: S = t705 * t1944;
-        let t1950: S = t354 * t1946;
-        let t1951: S = t351 * t1949;
-        let t1952: S = t1950 + t1951;
-        let t1953: S = t354 * t1944;
-        let t1954: S = t356 * t1946;
-        let t1955: S = t351 * t1953;
-        let t1956: S = t1954 + t1955;
-        let t1957: S = -t1946;
-        let t1958: S = if ::mpc_runtime::Scalar::value(t351)
+        let t1928: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1927;
+        let t1929: S = t334 * t1915;
+        let t1930: S = t325 * t1928;
+        let t1931: S = t1929 + t1930;
+        let t1932: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1931;
+        let t1933: S = t1932 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1934: S = -t1917;
+        let t1935: S = if ::mpc_runtime::Scalar::value(t327)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1946
+            t1917
         } else {
-            t1957
+            t1934
         };
-        let t1959: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1958;
-        let t1960: S = t360 * t1946;
-        let t1961: S = t351 * t1959;
-        let t1962: S = t1960 + t1961;
-        let t1963: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1962;
-        let t1964: S = t1963 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1965: S = -t1948;
-        let t1966: S = if ::mpc_runtime::Scalar::value(t353)
+        let t1936: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1935;
+        let t1937: S = t340 * t1917;
+        let t1938: S = t327 * t1936;
+        let t1939: S = t1937 + t1938;
+        let t1940: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1939;
+        let t1941: S = t1940 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1946: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1917;
+        let t1947: S = t1837 + t1946;
+        let t1948: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1933;
+        let t1949: S = t1843 + t1948;
+        let t1950: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1941;
+        let t1951: S = t1849 + t1950;
+        let t1952: S = t705 * t1947;
+        let t1953: S = t354 * t1949;
+        let t1954: S = t351 * t1952;
+        let t1955: S = t1953 + t1954;
+        let t1956: S = t354 * t1947;
+        let t1957: S = t356 * t1949;
+        let t1958: S = t351 * t1956;
+        let t1959: S = t1957 + t1958;
+        let t1960: S = -t1949;
+        let t1961: S = if ::mpc_runtime::Scalar::value(t351)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1948
+            t1949
         } else {
-            t1965
+            t1960
         };
-        let t1967: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1966;
-        let t1968: S = t366 * t1948;
-        let t1969: S = t353 * t1967;
-        let t1970: S = t1968 + t1969;
-        let t1971: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1970;
-        let t1972: S = t1971 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1973: S = t1884 + t1918;
-        let t1974: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1973;
-        let t1975: S = t1850 + t1974;
-        let t1976: S = t1952 + t1975;
-        let t1977: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1976;
-        let t1978: S = t1822 + t1977;
-        let t1979: S = t1888 + t1922;
-        let t1980: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1979;
-        let t1981: S = t1854 + t1980;
-        let t1982: S = t1956 + t1981;
-        let t1983: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1982;
-        let t1984: S = t1828 + t1983;
-        let t1985: S = t1880 + t1914;
-        let t1986: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1985;
-        let t1987: S = t1846 + t1986;
-        let t1988: S = t1948 + t1987;
-        let t1989: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1988;
-        let t1990: S = t1834 + t1989;
-        let t1991: S = t1896 + t1930;
-        let t1992: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1991;
-        let t1993: S = t1862 + t1992;
-        let t1994: S = t1964 + t1993;
-        let t1995: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1994;
-        let t1996: S = t1840 + t1995;
-        let t1997: S = t1904 + t1938;
-        let t1998: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1997;
-        let t1999: S = t1870 + t1998;
-        let t2000: S = t1972 + t1999;
-        let t2001: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2000;
-        let t2002: S = t1846 + t2001;
-        let t2003: S = t714 * t1990;
-        let t2004: S = t400 * t1996;
-        let t2005: S = t393 * t2003;
-        let t2006: S = t2004 + t2005;
-        let t2007: S = t400 * t1990;
-        let t2008: S = t402 * t1996;
-        let t2009: S = t393 * t2007;
-        let t2010: S = t2008 + t2009;
-        let t2011: S = -t1996;
-        let t2012: S = if ::mpc_runtime::Scalar::value(t393)
+        let t1962: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1961;
+        let t1963: S = t360 * t1949;
+        let t1964: S = t351 * t1962;
+        let t1965: S = t1963 + t1964;
+        let t1966: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1965;
+        let t1967: S = t1966 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1968: S = -t1951;
+        let t1969: S = if ::mpc_runtime::Scalar::value(t353)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1996
+            t1951
         } else {
-            t2011
+            t1968
         };
-        let t2013: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2012;
-        let t2014: S = t406 * t1996;
-        let t2015: S = t393 * t2013;
-        let t2016: S = t2014 + t2015;
-        let t2017: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2016;
-        let t2018: S = t2017 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2019: S = -t2002;
-        let t2020: S = if ::mpc_runtime::Scalar::value(t399)
+        let t1970: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1969;
+        let t1971: S = t366 * t1951;
+        let t1972: S = t353 * t1970;
+        let t1973: S = t1971 + t1972;
+        let t1974: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1973;
+        let t1975: S = t1974 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1976: S = t1887 + t1921;
+        let t1977: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1976;
+        let t1978: S = t1853 + t1977;
+        let t1979: S = t1955 + t1978;
+        let t1980: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1979;
+        let t1981: S = t1825 + t1980;
+        let t1982: S = t1891 + t1925;
+        let t1983: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1982;
+        let t1984: S = t1857 + t1983;
+        let t1985: S = t1959 + t1984;
+        let t1986: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1985;
+        let t1987: S = t1831 + t1986;
+        let t1988: S = t1883 + t1917;
+        let t1989: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1988;
+        let t1990: S = t1849 + t1989;
+        let t1991: S = t1951 + t1990;
+        let t1992: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1991;
+        let t1993: S = t1837 + t1992;
+        let t1994: S = t1899 + t1933;
+        let t1995: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1994;
+        let t1996: S = t1865 + t1995;
+        let t1997: S = t1967 + t1996;
+        let t1998: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1997;
+        let t1999: S = t1843 + t1998;
+        let t2000: S = t1907 + t1941;
+        let t2001: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2000;
+        let t2002: S = t1873 + t2001;
+        let t2003: S = t1975 + t2002;
+        let t2004: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2003;
+        let t2005: S = t1849 + t2004;
+        let t2006: S = t714 * t1993;
+        let t2007: S = t400 * t1999;
+        let t2008: S = t393 * t2006;
+        let t2009: S = t2007 + t2008;
+        let t2010: S = t400 * t1993;
+        let t2011: S = t402 * t1999;
+        let t2012: S = t393 * t2010;
+        let t2013: S = t2011 + t2012;
+        let t2014: S = -t1999;
+        let t2015: S = if ::mpc_runtime::Scalar::value(t393)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2002
+            t1999
         } else {
-            t2019
+            t2014
         };
-        let t2021: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2020;
-        let t2022: S = t412 * t2002;
-        let t2023: S = t399 * t2021;
-        let t2024: S = t2022 + t2023;
-        let t2025: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2024;
-        let t2026: S = t2025 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2031: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2002;
-        let t2032: S = t1990 + t2031;
-        let t2033: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2018;
-        let t2034: S = t1996 + t2033;
-        let t2035: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2026;
-        let t2036: S = t2002 + t2035;
-        let t2037: S = t719 * t2032;
-        let t2038: S = t426 * t2034;
-        let t2039: S = t423 * t2037;
-        let t2040: S = t2038 + t2039;
-        let t2041: S = t426 * t2032;
-        let t2042: S = t428 * t2034;
-        let t2043: S = t423 * t2041;
-        let t2044: S = t2042 + t2043;
-        let t2045: S = -t2034;
-        let t2046: S = if ::mpc_runtime::Scalar::value(t423)
+        let t2016: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2015;
+        let t2017: S = t406 * t1999;
+        let t2018: S = t393 * t2016;
+        let t2019: S = t2017 + t2018;
+        let t2020: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2019;
+        let t2021: S = t2020 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2022: S = -t2005;
+        let t2023: S = if ::mpc_runtime::Scalar::value(t399)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2034
+            t2005
         } else {
-            t2045
+            t2022
         };
-        let t2047: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2046;
-        let t2048: S = t432 * t2034;
-        let t2049: S = t423 * t2047;
-        let t2050: S = t2048 + t2049;
-        let t2051: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2050;
-        let t2052: S = t2051 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2053: S = -t2036;
-        let t2054: S = if ::mpc_runtime::Scalar::value(t425)
+        let t2024: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2023;
+        let t2025: S = t412 * t2005;
+        let t2026: S = t399 * t2024;
+        let t2027: S = t2025 + t2026;
+        let t2028: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2027;
+        let t2029: S = t2028 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2034: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2005;
+        let t2035: S = t1993 + t2034;
+        let t2036: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2021;
+        let t2037: S = t1999 + t2036;
+        let t2038: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2029;
+        let t2039: S = t2005 + t2038;
+        let t2040: S = t719 * t2035;
+        let t2041: S = t426 * t2037;
+        let t2042: S = t423 * t2040;
+        let t2043: S = t2041 + t2042;
+        let t2044: S = t426 * t2035;
+        let t2045: S = t428 * t2037;
+        let t2046: S = t423 * t2044;
+        let t2047: S = t2045 + t2046;
+        let t2048: S = -t2037;
+        let t2049: S = if ::mpc_runtime::Scalar::value(t423)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2036
+            t2037
         } else {
-            t2053
+            t2048
         };
-        let t2055: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2054;
-        let t2056: S = t438 * t2036;
-        let t2057: S = t425 * t2055;
-        let t2058: S = t2056 + t2057;
-        let t2059: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2058;
-        let t2060: S = t2059 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2065: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2036;
-        let t2066: S = t1990 + t2065;
-        let t2067: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2052;
-        let t2068: S = t1996 + t2067;
-        let t2069: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2060;
-        let t2070: S = t2002 + t2069;
-        let t2071: S = t724 * t2066;
-        let t2072: S = t452 * t2068;
-        let t2073: S = t449 * t2071;
-        let t2074: S = t2072 + t2073;
-        let t2075: S = t452 * t2066;
-        let t2076: S = t454 * t2068;
-        let t2077: S = t449 * t2075;
-        let t2078: S = t2076 + t2077;
-        let t2079: S = -t2068;
-        let t2080: S = if ::mpc_runtime::Scalar::value(t449)
+        let t2050: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2049;
+        let t2051: S = t432 * t2037;
+        let t2052: S = t423 * t2050;
+        let t2053: S = t2051 + t2052;
+        let t2054: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2053;
+        let t2055: S = t2054 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2056: S = -t2039;
+        let t2057: S = if ::mpc_runtime::Scalar::value(t425)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2068
+            t2039
         } else {
-            t2079
+            t2056
         };
-        let t2081: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2080;
-        let t2082: S = t458 * t2068;
-        let t2083: S = t449 * t2081;
-        let t2084: S = t2082 + t2083;
-        let t2085: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2084;
-        let t2086: S = t2085 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2087: S = -t2070;
-        let t2088: S = if ::mpc_runtime::Scalar::value(t451)
+        let t2058: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2057;
+        let t2059: S = t438 * t2039;
+        let t2060: S = t425 * t2058;
+        let t2061: S = t2059 + t2060;
+        let t2062: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2061;
+        let t2063: S = t2062 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2068: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2039;
+        let t2069: S = t1993 + t2068;
+        let t2070: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2055;
+        let t2071: S = t1999 + t2070;
+        let t2072: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2063;
+        let t2073: S = t2005 + t2072;
+        let t2074: S = t724 * t2069;
+        let t2075: S = t452 * t2071;
+        let t2076: S = t449 * t2074;
+        let t2077: S = t2075 + t2076;
+        let t2078: S = t452 * t2069;
+        let t2079: S = t454 * t2071;
+        let t2080: S = t449 * t2078;
+        let t2081: S = t2079 + t2080;
+        let t2082: S = -t2071;
+        let t2083: S = if ::mpc_runtime::Scalar::value(t449)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2070
+            t2071
         } else {
-            t2087
+            t2082
         };
-        let t2089: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2088;
-        let t2090: S = t464 * t2070;
-        let t2091: S = t451 * t2089;
-        let t2092: S = t2090 + t2091;
-        let t2093: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2092;
-        let t2094: S = t2093 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2099: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2070;
-        let t2100: S = t1990 + t2099;
-        let t2101: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2086;
-        let t2102: S = t1996 + t2101;
-        let t2103: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2094;
-        let t2104: S = t2002 + t2103;
-        let t2105: S = t729 * t2100;
-        let t2106: S = t478 * t2102;
-        let t2107: S = t475 * t2105;
-        let t2108: S = t2106 + t2107;
-        let t2109: S = t478 * t2100;
-        let t2110: S = t480 * t2102;
-        let t2111: S = t475 * t2109;
-        let t2112: S = t2110 + t2111;
-        let t2113: S = -t2102;
-        let t2114: S = if ::mpc_runtime::Scalar::value(t475)
+        let t2084: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2083;
+        let t2085: S = t458 * t2071;
+        let t2086: S = t449 * t2084;
+        let t2087: S = t2085 + t2086;
+        let t2088: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2087;
+        let t2089: S = t2088 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2090: S = -t2073;
+        let t2091: S = if ::mpc_runtime::Scalar::value(t451)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2102
+            t2073
         } else {
-            t2113
+            t2090
         };
-        let t2115: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2114;
-        let t2116: S = t484 * t2102;
-        let t2117: S = t475 * t2115;
-        let t2118: S = t2116 + t2117;
-        let t2119: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2118;
-        let t2120: S = t2119 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2121: S = -t2104;
-        let t2122: S = if ::mpc_runtime::Scalar::value(t477)
+        let t2092: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2091;
+        let t2093: S = t464 * t2073;
+        let t2094: S = t451 * t2092;
+        let t2095: S = t2093 + t2094;
+        let t2096: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2095;
+        let t2097: S = t2096 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2102: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2073;
+        let t2103: S = t1993 + t2102;
+        let t2104: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2089;
+        let t2105: S = t1999 + t2104;
+        let t2106: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2097;
+        let t2107: S = t2005 + t2106;
+        let t2108: S = t729 * t2103;
+        let t2109: S = t478 * t2105;
+        let t2110: S = t475 * t2108;
+        let t2111: S = t2109 + t2110;
+        let t2112: S = t478 * t2103;
+        let t2113: S = t480 * t2105;
+        let t2114: S = t475 * t2112;
+        let t2115: S = t2113 + t2114;
+        let t2116: S = -t2105;
+        let t2117: S = if ::mpc_runtime::Scalar::value(t475)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2104
+            t2105
         } else {
-            t2121
+            t2116
         };
-        let t2123: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2122;
-        let t2124: S = t490 * t2104;
-        let t2125: S = t477 * t2123;
-        let t2126: S = t2124 + t2125;
-        let t2127: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2126;
-        let t2128: S = t2127 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2129: S = t2040 + t2074;
-        let t2130: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2129;
-        let t2131: S = t2006 + t2130;
-        let t2132: S = t2108 + t2131;
-        let t2133: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2132;
-        let t2134: S = t1978 + t2133;
-        let t2135: S = t2044 + t2078;
-        let t2136: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2135;
-        let t2137: S = t2010 + t2136;
-        let t2138: S = t2112 + t2137;
-        let t2139: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2138;
-        let t2140: S = t1984 + t2139;
-        let t2141: S = t2036 + t2070;
-        let t2142: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2141;
-        let t2143: S = t2002 + t2142;
-        let t2144: S = t2104 + t2143;
-        let t2145: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2144;
-        let t2146: S = t1990 + t2145;
-        let t2147: S = t2052 + t2086;
-        let t2148: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2147;
-        let t2149: S = t2018 + t2148;
-        let t2150: S = t2120 + t2149;
-        let t2151: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2150;
-        let t2152: S = t1996 + t2151;
-        let t2153: S = t2060 + t2094;
-        let t2154: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2153;
-        let t2155: S = t2026 + t2154;
-        let t2156: S = t2128 + t2155;
-        let t2157: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2156;
-        let t2158: S = t2002 + t2157;
-        let t2159: S = t738 * t2146;
-        let t2160: S = t524 * t2152;
-        let t2161: S = t517 * t2159;
-        let t2162: S = t2160 + t2161;
-        let t2163: S = t524 * t2146;
-        let t2164: S = t526 * t2152;
-        let t2165: S = t517 * t2163;
-        let t2166: S = t2164 + t2165;
-        let t2167: S = -t2152;
-        let t2168: S = if ::mpc_runtime::Scalar::value(t517)
+        let t2118: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2117;
+        let t2119: S = t484 * t2105;
+        let t2120: S = t475 * t2118;
+        let t2121: S = t2119 + t2120;
+        let t2122: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2121;
+        let t2123: S = t2122 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2124: S = -t2107;
+        let t2125: S = if ::mpc_runtime::Scalar::value(t477)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2152
+            t2107
         } else {
-            t2167
+            t2124
         };
-        let t2169: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2168;
-        let t2170: S = t530 * t2152;
-        let t2171: S = t517 * t2169;
-        let t2172: S = t2170 + t2171;
-        let t2173: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2172;
-        let t2174: S = t2173 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2175: S = -t2158;
-        let t2176: S = if ::mpc_runtime::Scalar::value(t523)
+        let t2126: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2125;
+        let t2127: S = t490 * t2107;
+        let t2128: S = t477 * t2126;
+        let t2129: S = t2127 + t2128;
+        let t2130: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2129;
+        let t2131: S = t2130 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2132: S = t2043 + t2077;
+        let t2133: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2132;
+        let t2134: S = t2009 + t2133;
+        let t2135: S = t2111 + t2134;
+        let t2136: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2135;
+        let t2137: S = t1981 + t2136;
+        let t2138: S = t2047 + t2081;
+        let t2139: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2138;
+        let t2140: S = t2013 + t2139;
+        let t2141: S = t2115 + t2140;
+        let t2142: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2141;
+        let t2143: S = t1987 + t2142;
+        let t2144: S = t2039 + t2073;
+        let t2145: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2144;
+        let t2146: S = t2005 + t2145;
+        let t2147: S = t2107 + t2146;
+        let t2148: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2147;
+        let t2149: S = t1993 + t2148;
+        let t2150: S = t2055 + t2089;
+        let t2151: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2150;
+        let t2152: S = t2021 + t2151;
+        let t2153: S = t2123 + t2152;
+        let t2154: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2153;
+        let t2155: S = t1999 + t2154;
+        let t2156: S = t2063 + t2097;
+        let t2157: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2156;
+        let t2158: S = t2029 + t2157;
+        let t2159: S = t2131 + t2158;
+        let t2160: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2159;
+        let t2161: S = t2005 + t2160;
+        let t2162: S = t738 * t2149;
+        let t2163: S = t524 * t2155;
+        let t2164: S = t517 * t2162;
+        let t2165: S = t2163 + t2164;
+        let t2166: S = t524 * t2149;
+        let t2167: S = t526 * t2155;
+        let t2168: S = t517 * t2166;
+        let t2169: S = t2167 + t2168;
+        let t2170: S = -t2155;
+        let t2171: S = if ::mpc_runtime::Scalar::value(t517)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2158
+            t2155
         } else {
-            t2175
+            t2170
         };
-        let t2177: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2176;
-        let t2178: S = t536 * t2158;
-        let t2179: S = t523 * t2177;
-        let t2180: S = t2178 + t2179;
-        let t2181: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2180;
-        let t2182: S = t2181 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2187: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2158;
-        let t2188: S = t2146 + t2187;
-        let t2189: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2174;
-        let t2190: S = t2152 + t2189;
-        let t2191: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2182;
-        let t2192: S = t2158 + t2191;
-        let t2193: S = t743 * t2188;
-        let t2194: S = t550 * t2190;
-        let t2195: S = t547 * t2193;
-        let t2196: S = t2194 + t2195;
-        let t2197: S = t550 * t2188;
-        let t2198: S = t552 * t2190;
-        let t2199: S = t547 * t2197;
-        let t2200: S = t2198 + t2199;
-        let t2201: S = -t2190;
-        let t2202: S = if ::mpc_runtime::Scalar::value(t547)
+        let t2172: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2171;
+        let t2173: S = t530 * t2155;
+        let t2174: S = t517 * t2172;
+        let t2175: S = t2173 + t2174;
+        let t2176: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2175;
+        let t2177: S = t2176 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2178: S = -t2161;
+        let t2179: S = if ::mpc_runtime::Scalar::value(t523)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2190
+            t2161
         } else {
-            t2201
+            t2178
         };
-        let t2203: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2202;
-        let t2204: S = t556 * t2190;
-        let t2205: S = t547 * t2203;
-        let t2206: S = t2204 + t2205;
-        let t2207: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2206;
-        let t2208: S = t2207 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2209: S = -t2192;
-        let t2210: S = if ::mpc_runtime::Scalar::value(t549)
+        let t2180: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2179;
+        let t2181: S = t536 * t2161;
+        let t2182: S = t523 * t2180;
+        let t2183: S = t2181 + t2182;
+        let t2184: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2183;
+        let t2185: S = t2184 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2190: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2161;
+        let t2191: S = t2149 + t2190;
+        let t2192: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2177;
+        let t2193: S = t2155 + t2192;
+        let t2194: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2185;
+        let t2195: S = t2161 + t2194;
+        let t2196: S = t743 * t2191;
+        let t2197: S = t550 * t2193;
+        let t2198: S = t547 * t2196;
+        let t2199: S = t2197 + t2198;
+        let t2200: S = t550 * t2191;
+        let t2201: S = t552 * t2193;
+        let t2202: S = t547 * t2200;
+        let t2203: S = t2201 + t2202;
+        let t2204: S = -t2193;
+        let t2205: S = if ::mpc_runtime::Scalar::value(t547)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2192
+            t2193
         } else {
-            t2209
+            t2204
         };
-        let t2211: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2210;
-        let t2212: S = t562 * t2192;
-        let t2213: S = t549 * t2211;
-        let t2214: S = t2212 + t2213;
-        let t2215: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2214;
-        let t2216: S = t2215 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2221: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2192;
-        let t2222: S = t2146 + t2221;
-        let t2223: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2208;
-        let t2224: S = t2152 + t2223;
-        let t2225: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2216;
-        let t2226: S = t2158 + t2225;
-        let t2227: S = t748 * t2222;
-        let t2228: S = t576 * t2224;
-        let t2229: S = t573 * t2227;
-        let t2230: S = t2228 + t2229;
-        let t2231: S = t576 * t2222;
-        let t2232: S = t578 * t2224;
-        let t2233: S = t573 * t2231;
-        let t2234: S = t2232 + t2233;
-        let t2235: S = -t2224;
-        let t2236: S = if ::mpc_runtime::Scalar::value(t573)
+        let t2206: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2205;
+        let t2207: S = t556 * t2193;
+        let t2208: S = t547 * t2206;
+        let t2209: S = t2207 + t2208;
+        let t2210: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2209;
+        let t2211: S = t2210 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2212: S = -t2195;
+        let t2213: S = if ::mpc_runtime::Scalar::value(t549)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2224
+            t2195
         } else {
-            t2235
+            t2212
         };
-        let t2237: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2236;
-        let t2238: S = t582 * t2224;
-        let t2239: S = t573 * t2237;
-        let t2240: S = t2238 + t2239;
-        let t2241: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2240;
-        let t2242: S = t2241 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2243: S = -t2226;
-        let t2244: S = if ::mpc_runtime::Scalar::value(t575)
+        let t2214: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2213;
+        let t2215: S = t562 * t2195;
+        let t2216: S = t549 * t2214;
+        let t2217: S = t2215 + t2216;
+        let t2218: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2217;
+        let t2219: S = t2218 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2224: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2195;
+        let t2225: S = t2149 + t2224;
+        let t2226: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2211;
+        let t2227: S = t2155 + t2226;
+        let t2228: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2219;
+        let t2229: S = t2161 + t2228;
+        let t2230: S = t748 * t2225;
+        let t2231: S = t576 * t2227;
+        let t2232: S = t573 * t2230;
+        let t2233: S = t2231 + t2232;
+        let t2234: S = t576 * t2225;
+        let t2235: S = t578 * t2227;
+        let t2236: S = t573 * t2234;
+        let t2237: S = t2235 + t2236;
+        let t2238: S = -t2227;
+        let t2239: S = if ::mpc_runtime::Scalar::value(t573)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2226
+            t2227
         } else {
-            t2243
+            t2238
         };
-        let t2245: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2244;
-        let t2246: S = t588 * t2226;
-        let t2247: S = t575 * t2245;
-        let t2248: S = t2246 + t2247;
-        let t2249: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2248;
-        let t2250: S = t2249 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2255: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2226;
-        let t2256: S = t2146 + t2255;
-        let t2257: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2242;
-        let t2258: S = t2152 + t2257;
-        let t2259: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2250;
-        let t2260: S = t2158 + t2259;
-        let t2261: S = t753 * t2256;
-        let t2262: S = t602 * t2258;
-        let t2263: S = t599 * t2261;
-        let t2264: S = t2262 + t2263;
-        let t2265: S = t602 * t2256;
-        let t2266: S = t604 * t2258;
-        let t2267: S = t599 * t2265;
-        let t2268: S = t2266 + t2267;
-        let t2269: S = -t2258;
-        let t2270: S = if ::mpc_runtime::Scalar::value(t599)
+        let t2240: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2239;
+        let t2241: S = t582 * t2227;
+        let t2242: S = t573 * t2240;
+        let t2243: S = t2241 + t2242;
+        let t2244: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2243;
+        let t2245: S = t2244 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2246: S = -t2229;
+        let t2247: S = if ::mpc_runtime::Scalar::value(t575)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2258
+            t2229
         } else {
-            t2269
+            t2246
         };
-        let t2271: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2270;
-        let t2272: S = t608 * t2258;
-        let t2273: S = t599 * t2271;
-        let t2274: S = t2272 + t2273;
-        let t2275: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2274;
-        let t2276: S = t2275 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2277: S = -t2260;
-        let t2278: S = if ::mpc_runtime::Scalar::value(t601)
+        let t2248: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2247;
+        let t2249: S = t588 * t2229;
+        let t2250: S = t575 * t2248;
+        let t2251: S = t2249 + t2250;
+        let t2252: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2251;
+        let t2253: S = t2252 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2258: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2229;
+        let t2259: S = t2149 + t2258;
+        let t2260: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2245;
+        let t2261: S = t2155 + t2260;
+        let t2262: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2253;
+        let t2263: S = t2161 + t2262;
+        let t2264: S = t753 * t2259;
+        let t2265: S = t602 * t2261;
+        let t2266: S = t599 * t2264;
+        let t2267: S = t2265 + t2266;
+        let t2268: S = t602 * t2259;
+        let t2269: S = t604 * t2261;
+        let t2270: S = t599 * t2268;
+        let t2271: S = t2269 + t2270;
+        let t2272: S = -t2261;
+        let t2273: S = if ::mpc_runtime::Scalar::value(t599)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2260
+            t2261
         } else {
-            t2277
+            t2272
         };
-        let t2279: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2278;
-        let t2280: S = t614 * t2260;
-        let t2281: S = t601 * t2279;
-        let t2282: S = t2280 + t2281;
-        let t2283: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2282;
-        let t2284: S = t2283 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2285: S = t2196 + t2230;
-        let t2286: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2285;
-        let t2287: S = t2162 + t2286;
-        let t2288: S = t2264 + t2287;
-        let t2289: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2288;
-        let t2290: S = t2134 + t2289;
-        let t2291: S = t2200 + t2234;
-        let t2292: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2291;
-        let t2293: S = t2166 + t2292;
-        let t2294: S = t2268 + t2293;
-        let t2295: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2294;
-        let t2296: S = t2140 + t2295;
-        let t2297: S = t2192 + t2226;
-        let t2298: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2297;
-        let t2299: S = t2158 + t2298;
-        let t2300: S = t2260 + t2299;
-        let t2301: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2300;
-        let t2302: S = t2146 + t2301;
-        let t2303: S = t2208 + t2242;
-        let t2304: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2303;
-        let t2305: S = t2174 + t2304;
-        let t2306: S = t2276 + t2305;
-        let t2307: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2306;
-        let t2308: S = t2152 + t2307;
-        let t2309: S = t2216 + t2250;
-        let t2310: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2309;
-        let t2311: S = t2182 + t2310;
-        let t2312: S = t2284 + t2311;
-        let t2313: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2312;
-        let t2314: S = t2158 + t2313;
-        let t2316: S = if ::mpc_runtime::Scalar::value(t50)
+        let t2274: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2273;
+        let t2275: S = t608 * t2261;
+        let t2276: S = t599 * t2274;
+        let t2277: S = t2275 + t2276;
+        let t2278: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2277;
+        let t2279: S = t2278 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2280: S = -t2263;
+        let t2281: S = if ::mpc_runtime::Scalar::value(t601)
+            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
+        {
+            t2263
+        } else {
+            t2280
+        };
+        let t2282: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2281;
+        let t2283: S = t614 * t2263;
+        let t2284: S = t601 * t2282;
+        let t2285: S = t2283 + t2284;
+        let t2286: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2285;
+        let t2287: S = t2286 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2288: S = t2199 + t2233;
+        let t2289: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2288;
+        let t2290: S = t2165 + t2289;
+        let t2291: S = t2267 + t2290;
+        let t2292: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2291;
+        let t2293: S = t2137 + t2292;
+        let t2294: S = t2203 + t2237;
+        let t2295: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2294;
+        let t2296: S = t2169 + t2295;
+        let t2297: S = t2271 + t2296;
+        let t2298: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2297;
+        let t2299: S = t2143 + t2298;
+        let t2300: S = t2195 + t2229;
+        let t2301: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2300;
+        let t2302: S = t2161 + t2301;
+        let t2303: S = t2263 + t2302;
+        let t2304: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2303;
+        let t2305: S = t2149 + t2304;
+        let t2306: S = t2211 + t2245;
+        let t2307: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2306;
+        let t2308: S = t2177 + t2307;
+        let t2309: S = t2279 + t2308;
+        let t2310: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2309;
+        let t2311: S = t2155 + t2310;
+        let t2312: S = t2219 + t2253;
+        let t2313: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2312;
+        let t2314: S = t2185 + t2313;
+        let t2315: S = t2287 + t2314;
+        let t2316: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2315;
+        let t2317: S = t2161 + t2316;
+        let t2319: S = if ::mpc_runtime::Scalar::value(t50)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
             <S as ::mpc_runtime::Scalar>::constant(0.23809523809523814)
         } else {
             <S as ::mpc_runtime::Scalar>::constant(-0.23809523809523814)
         };
-        let t2317: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2316;
-        let t2318: S = t63 * <S as ::mpc_runtime::Scalar>::constant(0.23809523809523814);
-        let t2319: S = t50 * t2317;
-        let t2320: S = t2318 + t2319;
-        let t2321: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2320;
-        let t2322: S = t2321 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2324: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2322;
-        let t2325: S = t656
-            * <S as ::mpc_runtime::Scalar>::constant(0.0011904761904761908);
-        let t2326: S = t74 * t2325;
-        let t2327: S = t1617 + t2326;
-        let t2328: S = t77
+        let t2320: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2319;
+        let t2321: S = t63 * <S as ::mpc_runtime::Scalar>::constant(0.23809523809523814);
+        let t2322: S = t50 * t2320;
+        let t2323: S = t2321 + t2322;
+        let t2324: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2323;
+        let t2325: S = t2324 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2327: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2325;
+        let t2328: S = t656
             * <S as ::mpc_runtime::Scalar>::constant(0.0011904761904761908);
         let t2329: S = t74 * t2328;
-        let t2330: S = t1621 + t2329;
-        let t2331: S = -t2324;
-        let t2332: S = if ::mpc_runtime::Scalar::value(t76)
+        let t2330: S = t1618 + t2329;
+        let t2331: S = t77
+            * <S as ::mpc_runtime::Scalar>::constant(0.0011904761904761908);
+        let t2332: S = t74 * t2331;
+        let t2333: S = t1622 + t2332;
+        let t2334: S = -t2327;
+        let t2335: S = if ::mpc_runtime::Scalar::value(t76)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2324
+            t2327
         } else {
-            t2331
+            t2334
         };
-        let t2333: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2332;
-        let t2334: S = t89 * t2324;
-        let t2335: S = t76 * t2333;
-        let t2336: S = t2334 + t2335;
-        let t2337: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2336;
-        let t2338: S = t2337 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2341: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2324;
-        let t2342: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2338;
-        let t2343: S = t659 * t2341;
-        let t2344: S = t101 * t2343;
-        let t2345: S = t1646 + t2344;
-        let t2346: S = t104 * t2341;
+        let t2336: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2335;
+        let t2337: S = t89 * t2327;
+        let t2338: S = t76 * t2336;
+        let t2339: S = t2337 + t2338;
+        let t2340: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2339;
+        let t2341: S = t2340 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2344: S = <S as ::mpc_runtime::Scalar>::constant(0.00005) * t2325;
+        let t2345: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2341;
+        let t2346: S = t659 * t2344;
         let t2347: S = t101 * t2346;
-        let t2348: S = t1650 + t2347;
-        let t2349: S = -t2342;
-        let t2350: S = if ::mpc_runtime::Scalar::value(t103)
+        let t2348: S = t1648 + t2347;
+        let t2349: S = t104 * t2344;
+        let t2350: S = t101 * t2349;
+        let t2351: S = t1652 + t2350;
+        let t2352: S = -t2345;
+        let t2353: S = if ::mpc_runtime::Scalar::value(t103)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2342
+            t2345
         } else {
-            t2349
+            t2352
         };
-        let t2351: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2350;
-        let t2352: S = t116 * t2342;
-        let t2353: S = t103 * t2351;
-        let t2354: S = t2352 + t2353;
-        let t2355: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2354;
-        let t2356: S = t2355 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2357: S = t1593 + t2327;
-        let t2358: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2357;
-        let t2359: S = t2345 + t2358;
-        let t2360: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2359;
-        let t2361: S = t1594 + t2330;
-        let t2362: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2361;
-        let t2363: S = t2348 + t2362;
-        let t2364: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2363;
-        let t2365: S = <S as ::mpc_runtime::Scalar>::constant(0.23809523809523814)
-            + t2324;
-        let t2366: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2365;
-        let t2367: S = t2342 + t2366;
-        let t2368: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2367;
-        let t2369: S = t2322 + t2338;
-        let t2370: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2369;
-        let t2371: S = <S as ::mpc_runtime::Scalar>::constant(47.61904761904763) + t2370;
-        let t2372: S = t2356 + t2371;
-        let t2373: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2372;
-        let t2374: S = t666 * t2368;
-        let t2375: S = t145 * t2374;
-        let t2376: S = t1692 + t2375;
-        let t2377: S = t152 * t2368;
+        let t2354: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2353;
+        let t2355: S = t116 * t2345;
+        let t2356: S = t103 * t2354;
+        let t2357: S = t2355 + t2356;
+        let t2358: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2357;
+        let t2359: S = t2358 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2360: S = t1593 + t2330;
+        let t2361: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2360;
+        let t2362: S = t2348 + t2361;
+        let t2363: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2362;
+        let t2364: S = t1594 + t2333;
+        let t2365: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2364;
+        let t2366: S = t2351 + t2365;
+        let t2367: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2366;
+        let t2368: S = <S as ::mpc_runtime::Scalar>::constant(0.23809523809523814)
+            + t2327;
+        let t2369: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2368;
+        let t2370: S = t2345 + t2369;
+        let t2371: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2370;
+        let t2372: S = t2325 + t2341;
+        let t2373: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2372;
+        let t2374: S = <S as ::mpc_runtime::Scalar>::constant(47.61904761904763) + t2373;
+        let t2375: S = t2359 + t2374;
+        let t2376: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2375;
+        let t2377: S = t666 * t2371;
         let t2378: S = t145 * t2377;
-        let t2379: S = t1696 + t2378;
-        let t2380: S = -t2373;
-        let t2381: S = if ::mpc_runtime::Scalar::value(t151)
+        let t2379: S = t1694 + t2378;
+        let t2380: S = t152 * t2371;
+        let t2381: S = t145 * t2380;
+        let t2382: S = t1698 + t2381;
+        let t2383: S = -t2376;
+        let t2384: S = if ::mpc_runtime::Scalar::value(t151)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2373
+            t2376
         } else {
-            t2380
+            t2383
         };
-        let t2382: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2381;
-        let t2383: S = t164 * t2373;
-        let t2384: S = t151 * t2382;
-        let t2385: S = t2383 + t2384;
-        let t2386: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2385;
-        let t2387: S = t2386 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2392: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2373;
-        let t2393: S = t2368 + t2392;
-        let t2394: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2387;
-        let t2395: S = t2373 + t2394;
-        let t2396: S = t671 * t2393;
-        let t2397: S = t175 * t2396;
-        let t2398: S = t1726 + t2397;
-        let t2399: S = t178 * t2393;
+        let t2385: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2384;
+        let t2386: S = t164 * t2376;
+        let t2387: S = t151 * t2385;
+        let t2388: S = t2386 + t2387;
+        let t2389: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2388;
+        let t2390: S = t2389 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2395: S = <S as ::mpc_runtime::Scalar>::constant(0.000008333333333333334)
+            * t2375;
+        let t2396: S = t2371 + t2395;
+        let t2397: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2390;
+        let t2398: S = t2376 + t2397;
+        let t2399: S = t671 * t2396;
         let t2400: S = t175 * t2399;
-        let t2401: S = t1730 + t2400;
-        let t2402: S = -t2395;
-        let t2403: S = if ::mpc_runtime::Scalar::value(t177)
+        let t2401: S = t1729 + t2400;
+        let t2402: S = t178 * t2396;
+        let t2403: S = t175 * t2402;
+        let t2404: S = t1733 + t2403;
+        let t2405: S = -t2398;
+        let t2406: S = if ::mpc_runtime::Scalar::value(t177)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2395
+            t2398
         } else {
-            t2402
+            t2405
         };
-        let t2404: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2403;
-        let t2405: S = t190 * t2395;
-        let t2406: S = t177 * t2404;
-        let t2407: S = t2405 + t2406;
-        let t2408: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2407;
-        let t2409: S = t2408 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2414: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2395;
-        let t2415: S = t2368 + t2414;
-        let t2416: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2409;
-        let t2417: S = t2373 + t2416;
-        let t2418: S = t676 * t2415;
-        let t2419: S = t201 * t2418;
-        let t2420: S = t1760 + t2419;
-        let t2421: S = t204 * t2415;
+        let t2407: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2406;
+        let t2408: S = t190 * t2398;
+        let t2409: S = t177 * t2407;
+        let t2410: S = t2408 + t2409;
+        let t2411: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2410;
+        let t2412: S = t2411 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2417: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2398;
+        let t2418: S = t2371 + t2417;
+        let t2419: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2412;
+        let t2420: S = t2376 + t2419;
+        let t2421: S = t676 * t2418;
         let t2422: S = t201 * t2421;
-        let t2423: S = t1764 + t2422;
-        let t2424: S = -t2417;
-        let t2425: S = if ::mpc_runtime::Scalar::value(t203)
+        let t2423: S = t1763 + t2422;
+        let t2424: S = t204 * t2418;
+        let t2425: S = t201 * t2424;
+        let t2426: S = t1767 + t2425;
+        let t2427: S = -t2420;
+        let t2428: S = if ::mpc_runtime::Scalar::value(t203)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2417
+            t2420
         } else {
-            t2424
+            t2427
         };
-        let t2426: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2425;
-        let t2427: S = t216 * t2417;
-        let t2428: S = t203 * t2426;
-        let t2429: S = t2427 + t2428;
-        let t2430: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2429;
-        let t2431: S = t2430 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2436: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2417;
-        let t2437: S = t2368 + t2436;
-        let t2438: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2431;
-        let t2439: S = t2373 + t2438;
-        let t2440: S = t681 * t2437;
-        let t2441: S = t227 * t2440;
-        let t2442: S = t1794 + t2441;
-        let t2443: S = t230 * t2437;
+        let t2429: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2428;
+        let t2430: S = t216 * t2420;
+        let t2431: S = t203 * t2429;
+        let t2432: S = t2430 + t2431;
+        let t2433: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2432;
+        let t2434: S = t2433 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2439: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2420;
+        let t2440: S = t2371 + t2439;
+        let t2441: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2434;
+        let t2442: S = t2376 + t2441;
+        let t2443: S = t681 * t2440;
         let t2444: S = t227 * t2443;
-        let t2445: S = t1798 + t2444;
-        let t2446: S = -t2439;
-        let t2447: S = if ::mpc_runtime::Scalar::value(t229)
+        let t2445: S = t1797 + t2444;
+        let t2446: S = t230 * t2440;
+        let t2447: S = t227 * t2446;
+        let t2448: S = t1801 + t2447;
+        let t2449: S = -t2442;
+        let t2450: S = if ::mpc_runtime::Scalar::value(t229)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2439
+            t2442
         } else {
-            t2446
+            t2449
         };
-        let t2448: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2447;
-        let t2449: S = t242 * t2439;
-        let t2450: S = t229 * t2448;
-        let t2451: S = t2449 + t2450;
-        let t2452: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2451;
-        let t2453: S = t2452 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2454: S = t2398 + t2420;
-        let t2455: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2454;
-        let t2456: S = t2376 + t2455;
-        let t2457: S = t2442 + t2456;
-        let t2458: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2457;
-        let t2459: S = t2360 + t2458;
-        let t2460: S = t2401 + t2423;
-        let t2461: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2460;
-        let t2462: S = t2379 + t2461;
-        let t2463: S = t2445 + t2462;
-        let t2464: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2463;
-        let t2465: S = t2364 + t2464;
-        let t2466: S = t2395 + t2417;
-        let t2467: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2466;
-        let t2468: S = t2373 + t2467;
-        let t2469: S = t2439 + t2468;
-        let t2470: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2469;
-        let t2471: S = t2368 + t2470;
-        let t2472: S = t2409 + t2431;
-        let t2473: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2472;
-        let t2474: S = t2387 + t2473;
-        let t2475: S = t2453 + t2474;
-        let t2476: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2475;
-        let t2477: S = t2373 + t2476;
-        let t2478: S = t690 * t2471;
-        let t2479: S = t269 * t2478;
-        let t2480: S = t1848 + t2479;
-        let t2481: S = t276 * t2471;
+        let t2451: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2450;
+        let t2452: S = t242 * t2442;
+        let t2453: S = t229 * t2451;
+        let t2454: S = t2452 + t2453;
+        let t2455: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2454;
+        let t2456: S = t2455 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2457: S = t2401 + t2423;
+        let t2458: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2457;
+        let t2459: S = t2379 + t2458;
+        let t2460: S = t2445 + t2459;
+        let t2461: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2460;
+        let t2462: S = t2363 + t2461;
+        let t2463: S = t2404 + t2426;
+        let t2464: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2463;
+        let t2465: S = t2382 + t2464;
+        let t2466: S = t2448 + t2465;
+        let t2467: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2466;
+        let t2468: S = t2367 + t2467;
+        let t2469: S = t2398 + t2420;
+        let t2470: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2469;
+        let t2471: S = t2376 + t2470;
+        let t2472: S = t2442 + t2471;
+        let t2473: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2472;
+        let t2474: S = t2371 + t2473;
+        let t2475: S = t2412 + t2434;
+        let t2476: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2475;
+        let t2477: S = t2390 + t2476;
+        let t2478: S = t2456 + t2477;
+        let t2479: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2478;
+        let t2480: S = t2376 + t2479;
+        let t2481: S = t690 * t2474;
         let t2482: S = t269 * t2481;
-        let t2483: S = t1852 + t2482;
-        let t2484: S = -t2477;
-        let t2485: S = if ::mpc_runtime::Scalar::value(t275)
+        let t2483: S = t1851 + t2482;
+        let t2484: S = t276 * t2474;
+        let t2485: S = t269 * t2484;
+        let t2486: S = t1855 + t2485;
+        let t2487: S = -t2480;
+        let t2488: S = if ::mpc_runtime::Scalar::value(t275)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2477
+            t2480
         } else {
-            t2484
+            t2487
         };
-        let t2486: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2485;
-        let t2487: S = t288 * t2477;
-        let t2488: S = t275 * t2486;
-        let t2489: S = t2487 + t2488;
-        let t2490: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2489;
-        let t2491: S = t2490 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2496: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2477;
-        let t2497: S = t2471 + t2496;
-        let t2498: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2491;
-        let t2499: S = t2477 + t2498;
-        let t2500: S = t695 * t2497;
-        let t2501: S = t299 * t2500;
-        let t2502: S = t1882 + t2501;
-        let t2503: S = t302 * t2497;
+        let t2489: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2488;
+        let t2490: S = t288 * t2480;
+        let t2491: S = t275 * t2489;
+        let t2492: S = t2490 + t2491;
+        let t2493: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2492;
+        let t2494: S = t2493 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2499: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2480;
+        let t2500: S = t2474 + t2499;
+        let t2501: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2494;
+        let t2502: S = t2480 + t2501;
+        let t2503: S = t695 * t2500;
         let t2504: S = t299 * t2503;
-        let t2505: S = t1886 + t2504;
-        let t2506: S = -t2499;
-        let t2507: S = if ::mpc_runtime::Scalar::value(t301)
+        let t2505: S = t1885 + t2504;
+        let t2506: S = t302 * t2500;
+        let t2507: S = t299 * t2506;
+        let t2508: S = t1889 + t2507;
+        let t2509: S = -t2502;
+        let t2510: S = if ::mpc_runtime::Scalar::value(t301)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2499
+            t2502
         } else {
-            t2506
+            t2509
         };
-        let t2508: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2507;
-        let t2509: S = t314 * t2499;
-        let t2510: S = t301 * t2508;
-        let t2511: S = t2509 + t2510;
-        let t2512: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2511;
-        let t2513: S = t2512 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2518: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2499;
-        let t2519: S = t2471 + t2518;
-        let t2520: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2513;
-        let t2521: S = t2477 + t2520;
-        let t2522: S = t700 * t2519;
-        let t2523: S = t325 * t2522;
-        let t2524: S = t1916 + t2523;
-        let t2525: S = t328 * t2519;
+        let t2511: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2510;
+        let t2512: S = t314 * t2502;
+        let t2513: S = t301 * t2511;
+        let t2514: S = t2512 + t2513;
+        let t2515: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2514;
+        let t2516: S = t2515 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2521: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2502;
+        let t2522: S = t2474 + t2521;
+        let t2523: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2516;
+        let t2524: S = t2480 + t2523;
+        let t2525: S = t700 * t2522;
         let t2526: S = t325 * t2525;
-        let t2527: S = t1920 + t2526;
-        let t2528: S = -t2521;
-        let t2529: S = if ::mpc_runtime::Scalar::value(t327)
+        let t2527: S = t1919 + t2526;
+        let t2528: S = t328 * t2522;
+        let t2529: S = t325 * t2528;
+        let t2530: S = t1923 + t2529;
+        let t2531: S = -t2524;
+        let t2532: S = if ::mpc_runtime::Scalar::value(t327)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2521
+            t2524
         } else {
-            t2528
+            t2531
         };
-        let t2530: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2529;
-        let t2531: S = t340 * t2521;
-        let t2532: S = t327 * t2530;
-        let t2533: S = t2531 + t2532;
-        let t2534: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2533;
-        let t2535: S = t2534 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2540: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2521;
-        let t2541: S = t2471 + t2540;
-        let t2542: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2535;
-        let t2543: S = t2477 + t2542;
-        let t2544: S = t705 * t2541;
-        let t2545: S = t351 * t2544;
-        let t2546: S = t1950 + t2545;
-        let t2547: S = t354 * t2541;
+        let t2533: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2532;
+        let t2534: S = t340 * t2524;
+        let t2535: S = t327 * t2533;
+        let t2536: S = t2534 + t2535;
+        let t2537: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2536;
+        let t2538: S = t2537 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2543: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2524;
+        let t2544: S = t2474 + t2543;
+        let t2545: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2538;
+        let t2546: S = t2480 + t2545;
+        let t2547: S = t705 * t2544;
         let t2548: S = t351 * t2547;
-        let t2549: S = t1954 + t2548;
-        let t2550: S = -t2543;
-        let t2551: S = if ::mpc_runtime::Scalar::value(t353)
+        let t2549: S = t1953 + t2548;
+        let t2550: S = t354 * t2544;
+        let t2551: S = t351 * t2550;
+        let t2552: S = t1957 + t2551;
+        let t2553: S = -t2546;
+        let t2554: S = if ::mpc_runtime::Scalar::value(t353)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2543
+            t2546
         } else {
-            t2550
+            t2553
         };
-        let t2552: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2551;
-        let t2553: S = t366 * t2543;
-        let t2554: S = t353 * t2552;
-        let t2555: S = t2553 + t2554;
-        let t2556: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2555;
-        let t2557: S = t2556 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2558: S = t2502 + t2524;
-        let t2559: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2558;
-        let t2560: S = t2480 + t2559;
-        let t2561: S = t2546 + t2560;
-        let t2562: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2561;
-        let t2563: S = t2459 + t2562;
-        let t2564: S = t2505 + t2527;
-        let t2565: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2564;
-        let t2566: S = t2483 + t2565;
-        let t2567: S = t2549 + t2566;
-        let t2568: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2567;
-        let t2569: S = t2465 + t2568;
-        let t2570: S = t2499 + t2521;
-        let t2571: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2570;
-        let t2572: S = t2477 + t2571;
-        let t2573: S = t2543 + t2572;
-        let t2574: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2573;
-        let t2575: S = t2471 + t2574;
-        let t2576: S = t2513 + t2535;
-        let t2577: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2576;
-        let t2578: S = t2491 + t2577;
-        let t2579: S = t2557 + t2578;
-        let t2580: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2579;
-        let t2581: S = t2477 + t2580;
-        let t2582: S = t714 * t2575;
-        let t2583: S = t393 * t2582;
-        let t2584: S = t2004 + t2583;
-        let t2585: S = t400 * t2575;
+        let t2555: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2554;
+        let t2556: S = t366 * t2546;
+        let t2557: S = t353 * t2555;
+        let t2558: S = t2556 + t2557;
+        let t2559: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2558;
+        let t2560: S = t2559 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2561: S = t2505 + t2527;
+        let t2562: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2561;
+        let t2563: S = t2483 + t2562;
+        let t2564: S = t2549 + t2563;
+        let t2565: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2564;
+        let t2566: S = t2462 + t2565;
+        let t2567: S = t2508 + t2530;
+        let t2568: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2567;
+        let t2569: S = t2486 + t2568;
+        let t2570: S = t2552 + t2569;
+        let t2571: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2570;
+        let t2572: S = t2468 + t2571;
+        let t2573: S = t2502 + t2524;
+        let t2574: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2573;
+        let t2575: S = t2480 + t2574;
+        let t2576: S = t2546 + t2575;
+        let t2577: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2576;
+        let t2578: S = t2474 + t2577;
+        let t2579: S = t2516 + t2538;
+        let t2580: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2579;
+        let t2581: S = t2494 + t2580;
+        let t2582: S = t2560 + t2581;
+        let t2583: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2582;
+        let t2584: S = t2480 + t2583;
+        let t2585: S = t714 * t2578;
         let t2586: S = t393 * t2585;
-        let t2587: S = t2008 + t2586;
-        let t2588: S = -t2581;
-        let t2589: S = if ::mpc_runtime::Scalar::value(t399)
+        let t2587: S = t2007 + t2586;
+        let t2588: S = t400 * t2578;
+        let t2589: S = t393 * t2588;
+        let t2590: S = t2011 + t2589;
+        let t2591: S = -t2584;
+        let t2592: S = if ::mpc_runtime::Scalar::value(t399)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2581
+            t2584
         } else {
-            t2588
+            t2591
         };
-        let t2590: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2589;
-        let t2591: S = t412 * t2581;
-        let t2592: S = t399 * t2590;
-        let t2593: S = t2591 + t2592;
-        let t2594: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2593;
-        let t2595: S = t2594 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2600: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2581;
-        let t2601: S = t2575 + t2600;
-        let t2602: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2595;
-        let t2603: S = t2581 + t2602;
-        let t2604: S = t719 * t2601;
-        let t2605: S = t423 * t2604;
-        let t2606: S = t2038 + t2605;
-        let t2607: S = t426 * t2601;
+        let t2593: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2592;
+        let t2594: S = t412 * t2584;
+        let t2595: S = t399 * t2593;
+        let t2596: S = t2594 + t2595;
+        let t2597: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2596;
+        let t2598: S = t2597 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2603: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2584;
+        let t2604: S = t2578 + t2603;
+        let t2605: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2598;
+        let t2606: S = t2584 + t2605;
+        let t2607: S = t719 * t2604;
         let t2608: S = t423 * t2607;
-        let t2609: S = t2042 + t2608;
-        let t2610: S = -t2603;
-        let t2611: S = if ::mpc_runtime::Scalar::value(t425)
+        let t2609: S = t2041 + t2608;
+        let t2610: S = t426 * t2604;
+        let t2611: S = t423 * t2610;
+        let t2612: S = t2045 + t2611;
+        let t2613: S = -t2606;
+        let t2614: S = if ::mpc_runtime::Scalar::value(t425)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2603
+            t2606
         } else {
-            t2610
+            t2613
         };
-        let t2612: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2611;
-        let t2613: S = t438 * t2603;
-        let t2614: S = t425 * t2612;
-        let t2615: S = t2613 + t2614;
-        let t2616: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2615;
-        let t2617: S = t2616 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2622: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2603;
-        let t2623: S = t2575 + t2622;
-        let t2624: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2617;
-        let t2625: S = t2581 + t2624;
-        let t2626: S = t724 * t2623;
-        let t2627: S = t449 * t2626;
-        let t2628: S = t2072 + t2627;
-        let t2629: S = t452 * t2623;
+        let t2615: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2614;
+        let t2616: S = t438 * t2606;
+        let t2617: S = t425 * t2615;
+        let t2618: S = t2616 + t2617;
+        let t2619: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2618;
+        let t2620: S = t2619 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2625: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2606;
+        let t2626: S = t2578 + t2625;
+        let t2627: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2620;
+        let t2628: S = t2584 + t2627;
+        let t2629: S = t724 * t2626;
         let t2630: S = t449 * t2629;
-        let t2631: S = t2076 + t2630;
-        let t2632: S = -t2625;
-        let t2633: S = if ::mpc_runtime::Scalar::value(t451)
+        let t2631: S = t2075 + t2630;
+        let t2632: S = t452 * t2626;
+        let t2633: S = t449 * t2632;
+        let t2634: S = t2079 + t2633;
+        let t2635: S = -t2628;
+        let t2636: S = if ::mpc_runtime::Scalar::value(t451)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2625
+            t2628
         } else {
-            t2632
+            t2635
         };
-        let t2634: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2633;
-        let t2635: S = t464 * t2625;
-        let t2636: S = t451 * t2634;
-        let t2637: S = t2635 + t2636;
-        let t2638: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2637;
-        let t2639: S = t2638 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2644: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2625;
-        let t2645: S = t2575 + t2644;
-        let t2646: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2639;
-        let t2647: S = t2581 + t2646;
-        let t2648: S = t729 * t2645;
-        let t2649: S = t475 * t2648;
-        let t2650: S = t2106 + t2649;
-        let t2651: S = t478 * t2645;
+        let t2637: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2636;
+        let t2638: S = t464 * t2628;
+        let t2639: S = t451 * t2637;
+        let t2640: S = t2638 + t2639;
+        let t2641: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2640;
+        let t2642: S = t2641 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2647: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2628;
+        let t2648: S = t2578 + t2647;
+        let t2649: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2642;
+        let t2650: S = t2584 + t2649;
+        let t2651: S = t729 * t2648;
         let t2652: S = t475 * t2651;
-        let t2653: S = t2110 + t2652;
-        let t2654: S = -t2647;
-        let t2655: S = if ::mpc_runtime::Scalar::value(t477)
+        let t2653: S = t2109 + t2652;
+        let t2654: S = t478 * t2648;
+        let t2655: S = t475 * t2654;
+        let t2656: S = t2113 + t2655;
+        let t2657: S = -t2650;
+        let t2658: S = if ::mpc_runtime::Scalar::value(t477)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2647
+            t2650
         } else {
-            t2654
+            t2657
         };
-        let t2656: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2655;
-        let t2657: S = t490 * t2647;
-        let t2658: S = t477 * t2656;
-        let t2659: S = t2657 + t2658;
-        let t2660: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2659;
-        let t2661: S = t2660 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2662: S = t2606 + t2628;
-        let t2663: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2662;
-        let t2664: S = t2584 + t2663;
-        let t2665: S = t2650 + t2664;
-        let t2666: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2665;
-        let t2667: S = t2563 + t2666;
-        let t2668: S = t2609 + t2631;
-        let t2669: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2668;
-        let t2670: S = t2587 + t2669;
-        let t2671: S = t2653 + t2670;
-        let t2672: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2671;
-        let t2673: S = t2569 + t2672;
-        let t2674: S = t2603 + t2625;
-        let t2675: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2674;
-        let t2676: S = t2581 + t2675;
-        let t2677: S = t2647 + t2676;
-        let t2678: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2677;
-        let t2679: S = t2575 + t2678;
-        let t2680: S = t2617 + t2639;
-        let t2681: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2680;
-        let t2682: S = t2595 + t2681;
-        let t2683: S = t2661 + t2682;
-        let t2684: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2683;
-        let t2685: S = t2581 + t2684;
-        let t2686: S = t738 * t2679;
-        let t2687: S = t517 * t2686;
-        let t2688: S = t2160 + t2687;
-        let t2689: S = t524 * t2679;
+        let t2659: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2658;
+        let t2660: S = t490 * t2650;
+        let t2661: S = t477 * t2659;
+        let t2662: S = t2660 + t2661;
+        let t2663: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2662;
+        let t2664: S = t2663 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2665: S = t2609 + t2631;
+        let t2666: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2665;
+        let t2667: S = t2587 + t2666;
+        let t2668: S = t2653 + t2667;
+        let t2669: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2668;
+        let t2670: S = t2566 + t2669;
+        let t2671: S = t2612 + t2634;
+        let t2672: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2671;
+        let t2673: S = t2590 + t2672;
+        let t2674: S = t2656 + t2673;
+        let t2675: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2674;
+        let t2676: S = t2572 + t2675;
+        let t2677: S = t2606 + t2628;
+        let t2678: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2677;
+        let t2679: S = t2584 + t2678;
+        let t2680: S = t2650 + t2679;
+        let t2681: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2680;
+        let t2682: S = t2578 + t2681;
+        let t2683: S = t2620 + t2642;
+        let t2684: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2683;
+        let t2685: S = t2598 + t2684;
+        let t2686: S = t2664 + t2685;
+        let t2687: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2686;
+        let t2688: S = t2584 + t2687;
+        let t2689: S = t738 * t2682;
         let t2690: S = t517 * t2689;
-        let t2691: S = t2164 + t2690;
-        let t2692: S = -t2685;
-        let t2693: S = if ::mpc_runtime::Scalar::value(t523)
+        let t2691: S = t2163 + t2690;
+        let t2692: S = t524 * t2682;
+        let t2693: S = t517 * t2692;
+        let t2694: S = t2167 + t2693;
+        let t2695: S = -t2688;
+        let t2696: S = if ::mpc_runtime::Scalar::value(t523)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2685
+            t2688
         } else {
-            t2692
+            t2695
         };
-        let t2694: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2693;
-        let t2695: S = t536 * t2685;
-        let t2696: S = t523 * t2694;
-        let t2697: S = t2695 + t2696;
-        let t2698: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2697;
-        let t2699: S = t2698 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2704: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2685;
-        let t2705: S = t2679 + t2704;
-        let t2706: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2699;
-        let t2707: S = t2685 + t2706;
-        let t2708: S = t743 * t2705;
-        let t2709: S = t547 * t2708;
-        let t2710: S = t2194 + t2709;
-        let t2711: S = t550 * t2705;
+        let t2697: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2696;
+        let t2698: S = t536 * t2688;
+        let t2699: S = t523 * t2697;
+        let t2700: S = t2698 + t2699;
+        let t2701: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2700;
+        let t2702: S = t2701 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2707: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2688;
+        let t2708: S = t2682 + t2707;
+        let t2709: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2702;
+        let t2710: S = t2688 + t2709;
+        let t2711: S = t743 * t2708;
         let t2712: S = t547 * t2711;
-        let t2713: S = t2198 + t2712;
-        let t2714: S = -t2707;
-        let t2715: S = if ::mpc_runtime::Scalar::value(t549)
+        let t2713: S = t2197 + t2712;
+        let t2714: S = t550 * t2708;
+        let t2715: S = t547 * t2714;
+        let t2716: S = t2201 + t2715;
+        let t2717: S = -t2710;
+        let t2718: S = if ::mpc_runtime::Scalar::value(t549)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2707
+            t2710
         } else {
-            t2714
+            t2717
         };
-        let t2716: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2715;
-        let t2717: S = t562 * t2707;
-        let t2718: S = t549 * t2716;
-        let t2719: S = t2717 + t2718;
-        let t2720: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2719;
-        let t2721: S = t2720 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2726: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2707;
-        let t2727: S = t2679 + t2726;
-        let t2728: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2721;
-        let t2729: S = t2685 + t2728;
-        let t2730: S = t748 * t2727;
-        let t2731: S = t573 * t2730;
-        let t2732: S = t2228 + t2731;
-        let t2733: S = t576 * t2727;
+        let t2719: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2718;
+        let t2720: S = t562 * t2710;
+        let t2721: S = t549 * t2719;
+        let t2722: S = t2720 + t2721;
+        let t2723: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2722;
+        let t2724: S = t2723 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2729: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2710;
+        let t2730: S = t2682 + t2729;
+        let t2731: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2724;
+        let t2732: S = t2688 + t2731;
+        let t2733: S = t748 * t2730;
         let t2734: S = t573 * t2733;
-        let t2735: S = t2232 + t2734;
-        let t2736: S = -t2729;
-        let t2737: S = if ::mpc_runtime::Scalar::value(t575)
+        let t2735: S = t2231 + t2734;
+        let t2736: S = t576 * t2730;
+        let t2737: S = t573 * t2736;
+        let t2738: S = t2235 + t2737;
+        let t2739: S = -t2732;
+        let t2740: S = if ::mpc_runtime::Scalar::value(t575)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2729
+            t2732
         } else {
-            t2736
+            t2739
         };
-        let t2738: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2737;
-        let t2739: S = t588 * t2729;
-        let t2740: S = t575 * t2738;
-        let t2741: S = t2739 + t2740;
-        let t2742: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2741;
-        let t2743: S = t2742 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2748: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2729;
-        let t2749: S = t2679 + t2748;
-        let t2750: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2743;
-        let t2751: S = t2685 + t2750;
-        let t2752: S = t753 * t2749;
-        let t2753: S = t599 * t2752;
-        let t2754: S = t2262 + t2753;
-        let t2755: S = t602 * t2749;
+        let t2741: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2740;
+        let t2742: S = t588 * t2732;
+        let t2743: S = t575 * t2741;
+        let t2744: S = t2742 + t2743;
+        let t2745: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2744;
+        let t2746: S = t2745 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2751: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2732;
+        let t2752: S = t2682 + t2751;
+        let t2753: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2746;
+        let t2754: S = t2688 + t2753;
+        let t2755: S = t753 * t2752;
         let t2756: S = t599 * t2755;
-        let t2757: S = t2266 + t2756;
-        let t2758: S = -t2751;
-        let t2759: S = if ::mpc_runtime::Scalar::value(t601)
+        let t2757: S = t2265 + t2756;
+        let t2758: S = t602 * t2752;
+        let t2759: S = t599 * t2758;
+        let t2760: S = t2269 + t2759;
+        let t2761: S = -t2754;
+        let t2762: S = if ::mpc_runtime::Scalar::value(t601)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2751
+            t2754
         } else {
-            t2758
+            t2761
         };
-        let t2760: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2759;
-        let t2761: S = t614 * t2751;
-        let t2762: S = t601 * t2760;
-        let t2763: S = t2761 + t2762;
-        let t2764: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2763;
-        let t2765: S = t2764 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2766: S = t2710 + t2732;
-        let t2767: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2766;
-        let t2768: S = t2688 + t2767;
-        let t2769: S = t2754 + t2768;
-        let t2770: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2769;
-        let t2771: S = t2667 + t2770;
-        let t2772: S = t2713 + t2735;
-        let t2773: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2772;
-        let t2774: S = t2691 + t2773;
-        let t2775: S = t2757 + t2774;
-        let t2776: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2775;
-        let t2777: S = t2673 + t2776;
-        let t2778: S = t2707 + t2729;
-        let t2779: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2778;
-        let t2780: S = t2685 + t2779;
-        let t2781: S = t2751 + t2780;
-        let t2782: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2781;
-        let t2783: S = t2679 + t2782;
-        let t2784: S = t2721 + t2743;
-        let t2785: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2784;
-        let t2786: S = t2699 + t2785;
-        let t2787: S = t2765 + t2786;
-        let t2788: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2787;
-        let t2789: S = t2685 + t2788;
+        let t2763: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2762;
+        let t2764: S = t614 * t2754;
+        let t2765: S = t601 * t2763;
+        let t2766: S = t2764 + t2765;
+        let t2767: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2766;
+        let t2768: S = t2767 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2769: S = t2713 + t2735;
+        let t2770: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2769;
+        let t2771: S = t2691 + t2770;
+        let t2772: S = t2757 + t2771;
+        let t2773: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2772;
+        let t2774: S = t2670 + t2773;
+        let t2775: S = t2716 + t2738;
+        let t2776: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2775;
+        let t2777: S = t2694 + t2776;
+        let t2778: S = t2760 + t2777;
+        let t2779: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2778;
+        let t2780: S = t2676 + t2779;
+        let t2781: S = t2710 + t2732;
+        let t2782: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2781;
+        let t2783: S = t2688 + t2782;
+        let t2784: S = t2754 + t2783;
+        let t2785: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2784;
+        let t2786: S = t2682 + t2785;
+        let t2787: S = t2724 + t2746;
+        let t2788: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2787;
+        let t2789: S = t2702 + t2788;
+        let t2790: S = t2768 + t2789;
+        let t2791: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2790;
+        let t2792: S = t2688 + t2791;
         (
             [t623, t629, t635, t641, t647],
             [
@@ -4072,26 +4074,26 @@ impl AsrTracker {
                 t1581,
                 t1130,
                 t1587,
-                t2290,
-                t2290,
-                t2771,
-                t2771,
-                t2296,
-                t2296,
-                t2777,
-                t2777,
-                t2302,
-                t2302,
-                t2783,
-                t2783,
-                t2308,
-                t2308,
-                t2308,
-                t2308,
-                t2314,
-                t2314,
-                t2789,
-                t2789,
+                t2293,
+                t2293,
+                t2774,
+                t2774,
+                t2299,
+                t2299,
+                t2780,
+                t2780,
+                t2305,
+                t2305,
+                t2786,
+                t2786,
+                t2311,
+                t2311,
+                t2311,
+                t2311,
+                t2317,
+                t2317,
+                t2792,
+                t2792,
             ],
         )
     }
@@ -9716,1463 +9718,1465 @@ impl AsrTrackerUnrolled {
         let t1608: S = t1606 + t1607;
         let t1609: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1608;
         let t1610: S = t1609 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1614: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1602;
-        let t1615: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1610;
-        let t1616: S = t656
+        let t1615: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1602;
+        let t1616: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1610;
+        let t1617: S = t656
             * <S as ::mpc_runtime::Scalar>::constant(-0.0011904761904761908);
-        let t1617: S = t77 * t1614;
-        let t1618: S = t74 * t1616;
-        let t1619: S = t1617 + t1618;
-        let t1620: S = t77
+        let t1618: S = t77 * t1615;
+        let t1619: S = t74 * t1617;
+        let t1620: S = t1618 + t1619;
+        let t1621: S = t77
             * <S as ::mpc_runtime::Scalar>::constant(-0.0011904761904761908);
-        let t1621: S = t79 * t1614;
-        let t1622: S = t74 * t1620;
-        let t1623: S = t1621 + t1622;
-        let t1624: S = -t1614;
-        let t1625: S = if ::mpc_runtime::Scalar::value(t74)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1614
-        } else {
-            t1624
-        };
-        let t1626: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1625;
-        let t1627: S = t83 * t1614;
-        let t1628: S = t74 * t1626;
-        let t1629: S = t1627 + t1628;
-        let t1630: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1629;
-        let t1631: S = t1630 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1632: S = -t1615;
-        let t1633: S = if ::mpc_runtime::Scalar::value(t76)
+        let t1622: S = t79 * t1615;
+        let t1623: S = t74 * t1621;
+        let t1624: S = t1622 + t1623;
+        let t1625: S = -t1615;
+        let t1626: S = if ::mpc_runtime::Scalar::value(t74)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
             t1615
         } else {
-            t1632
+            t1625
         };
-        let t1634: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1633;
-        let t1635: S = t89 * t1615;
-        let t1636: S = t76 * t1634;
-        let t1637: S = t1635 + t1636;
-        let t1638: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1637;
-        let t1639: S = t1638 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1642: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1615;
-        let t1643: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1631;
-        let t1644: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1639;
-        let t1645: S = t659 * t1642;
-        let t1646: S = t104 * t1643;
-        let t1647: S = t101 * t1645;
-        let t1648: S = t1646 + t1647;
-        let t1649: S = t104 * t1642;
-        let t1650: S = t106 * t1643;
-        let t1651: S = t101 * t1649;
-        let t1652: S = t1650 + t1651;
-        let t1653: S = -t1643;
-        let t1654: S = if ::mpc_runtime::Scalar::value(t101)
+        let t1627: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1626;
+        let t1628: S = t83 * t1615;
+        let t1629: S = t74 * t1627;
+        let t1630: S = t1628 + t1629;
+        let t1631: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1630;
+        let t1632: S = t1631 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1633: S = -t1616;
+        let t1634: S = if ::mpc_runtime::Scalar::value(t76)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1643
+            t1616
         } else {
-            t1653
+            t1633
         };
-        let t1655: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1654;
-        let t1656: S = t110 * t1643;
-        let t1657: S = t101 * t1655;
-        let t1658: S = t1656 + t1657;
-        let t1659: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1658;
-        let t1660: S = t1659 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1661: S = -t1644;
-        let t1662: S = if ::mpc_runtime::Scalar::value(t103)
+        let t1635: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1634;
+        let t1636: S = t89 * t1616;
+        let t1637: S = t76 * t1635;
+        let t1638: S = t1636 + t1637;
+        let t1639: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1638;
+        let t1640: S = t1639 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1644: S = t1610 * <S as ::mpc_runtime::Scalar>::constant(0.00005);
+        let t1645: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1632;
+        let t1646: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1640;
+        let t1647: S = t659 * t1644;
+        let t1648: S = t104 * t1645;
+        let t1649: S = t101 * t1647;
+        let t1650: S = t1648 + t1649;
+        let t1651: S = t104 * t1644;
+        let t1652: S = t106 * t1645;
+        let t1653: S = t101 * t1651;
+        let t1654: S = t1652 + t1653;
+        let t1655: S = -t1645;
+        let t1656: S = if ::mpc_runtime::Scalar::value(t101)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1644
+            t1645
         } else {
-            t1661
+            t1655
         };
-        let t1663: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1662;
-        let t1664: S = t116 * t1644;
-        let t1665: S = t103 * t1663;
-        let t1666: S = t1664 + t1665;
-        let t1667: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1666;
-        let t1668: S = t1667 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1669: S = t1593 + t1619;
-        let t1670: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1669;
-        let t1671: S = t1648 + t1670;
-        let t1672: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1671;
-        let t1673: S = t1594 + t1623;
-        let t1674: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1673;
-        let t1675: S = t1652 + t1674;
-        let t1676: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1675;
-        let t1677: S = <S as ::mpc_runtime::Scalar>::constant(-0.23809523809523814)
-            + t1615;
-        let t1678: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1677;
-        let t1679: S = t1644 + t1678;
-        let t1680: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1679;
-        let t1681: S = t1602 + t1631;
-        let t1682: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1681;
-        let t1683: S = <S as ::mpc_runtime::Scalar>::constant(2.3741690408357075)
-            + t1682;
-        let t1684: S = t1660 + t1683;
-        let t1685: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1684;
-        let t1686: S = t1610 + t1639;
-        let t1687: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1686;
-        let t1688: S = <S as ::mpc_runtime::Scalar>::constant(-47.61904761904763)
-            + t1687;
-        let t1689: S = t1668 + t1688;
-        let t1690: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1689;
-        let t1691: S = t666 * t1680;
-        let t1692: S = t152 * t1685;
-        let t1693: S = t145 * t1691;
-        let t1694: S = t1692 + t1693;
-        let t1695: S = t152 * t1680;
-        let t1696: S = t154 * t1685;
-        let t1697: S = t145 * t1695;
-        let t1698: S = t1696 + t1697;
-        let t1699: S = -t1685;
-        let t1700: S = if ::mpc_runtime::Scalar::value(t145)
+        let t1657: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1656;
+        let t1658: S = t110 * t1645;
+        let t1659: S = t101 * t1657;
+        let t1660: S = t1658 + t1659;
+        let t1661: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1660;
+        let t1662: S = t1661 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1663: S = -t1646;
+        let t1664: S = if ::mpc_runtime::Scalar::value(t103)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1685
+            t1646
         } else {
-            t1699
+            t1663
         };
-        let t1701: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1700;
-        let t1702: S = t158 * t1685;
-        let t1703: S = t145 * t1701;
-        let t1704: S = t1702 + t1703;
-        let t1705: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1704;
-        let t1706: S = t1705 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1707: S = -t1690;
-        let t1708: S = if ::mpc_runtime::Scalar::value(t151)
+        let t1665: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1664;
+        let t1666: S = t116 * t1646;
+        let t1667: S = t103 * t1665;
+        let t1668: S = t1666 + t1667;
+        let t1669: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1668;
+        let t1670: S = t1669 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1671: S = t1593 + t1620;
+        let t1672: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1671;
+        let t1673: S = t1650 + t1672;
+        let t1674: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1673;
+        let t1675: S = t1594 + t1624;
+        let t1676: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1675;
+        let t1677: S = t1654 + t1676;
+        let t1678: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1677;
+        let t1679: S = <S as ::mpc_runtime::Scalar>::constant(-0.23809523809523814)
+            + t1616;
+        let t1680: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1679;
+        let t1681: S = t1646 + t1680;
+        let t1682: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1681;
+        let t1683: S = t1602 + t1632;
+        let t1684: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1683;
+        let t1685: S = <S as ::mpc_runtime::Scalar>::constant(2.3741690408357075)
+            + t1684;
+        let t1686: S = t1662 + t1685;
+        let t1687: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1686;
+        let t1688: S = t1610 + t1640;
+        let t1689: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1688;
+        let t1690: S = <S as ::mpc_runtime::Scalar>::constant(-47.61904761904763)
+            + t1689;
+        let t1691: S = t1670 + t1690;
+        let t1692: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1691;
+        let t1693: S = t666 * t1682;
+        let t1694: S = t152 * t1687;
+        let t1695: S = t145 * t1693;
+        let t1696: S = t1694 + t1695;
+        let t1697: S = t152 * t1682;
+        let t1698: S = t154 * t1687;
+        let t1699: S = t145 * t1697;
+        let t1700: S = t1698 + t1699;
+        let t1701: S = -t1687;
+        let t1702: S = if ::mpc_runtime::Scalar::value(t145)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1690
+            t1687
         } else {
-            t1707
+            t1701
         };
-        let t1709: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1708;
-        let t1710: S = t164 * t1690;
-        let t1711: S = t151 * t1709;
-        let t1712: S = t1710 + t1711;
-        let t1713: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1712;
-        let t1714: S = t1713 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1719: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1690;
-        let t1720: S = t1680 + t1719;
-        let t1721: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1706;
-        let t1722: S = t1685 + t1721;
-        let t1723: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1714;
-        let t1724: S = t1690 + t1723;
-        let t1725: S = t671 * t1720;
-        let t1726: S = t178 * t1722;
-        let t1727: S = t175 * t1725;
-        let t1728: S = t1726 + t1727;
-        let t1729: S = t178 * t1720;
-        let t1730: S = t180 * t1722;
-        let t1731: S = t175 * t1729;
-        let t1732: S = t1730 + t1731;
-        let t1733: S = -t1722;
-        let t1734: S = if ::mpc_runtime::Scalar::value(t175)
+        let t1703: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1702;
+        let t1704: S = t158 * t1687;
+        let t1705: S = t145 * t1703;
+        let t1706: S = t1704 + t1705;
+        let t1707: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1706;
+        let t1708: S = t1707 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1709: S = -t1692;
+        let t1710: S = if ::mpc_runtime::Scalar::value(t151)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1722
+            t1692
         } else {
-            t1733
+            t1709
         };
-        let t1735: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1734;
-        let t1736: S = t184 * t1722;
-        let t1737: S = t175 * t1735;
-        let t1738: S = t1736 + t1737;
-        let t1739: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1738;
-        let t1740: S = t1739 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1741: S = -t1724;
-        let t1742: S = if ::mpc_runtime::Scalar::value(t177)
+        let t1711: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1710;
+        let t1712: S = t164 * t1692;
+        let t1713: S = t151 * t1711;
+        let t1714: S = t1712 + t1713;
+        let t1715: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1714;
+        let t1716: S = t1715 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1722: S = t1691
+            * <S as ::mpc_runtime::Scalar>::constant(0.000008333333333333334);
+        let t1723: S = t1682 + t1722;
+        let t1724: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1708;
+        let t1725: S = t1687 + t1724;
+        let t1726: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1716;
+        let t1727: S = t1692 + t1726;
+        let t1728: S = t671 * t1723;
+        let t1729: S = t178 * t1725;
+        let t1730: S = t175 * t1728;
+        let t1731: S = t1729 + t1730;
+        let t1732: S = t178 * t1723;
+        let t1733: S = t180 * t1725;
+        let t1734: S = t175 * t1732;
+        let t1735: S = t1733 + t1734;
+        let t1736: S = -t1725;
+        let t1737: S = if ::mpc_runtime::Scalar::value(t175)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1724
+            t1725
         } else {
-            t1741
+            t1736
         };
-        let t1743: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1742;
-        let t1744: S = t190 * t1724;
-        let t1745: S = t177 * t1743;
-        let t1746: S = t1744 + t1745;
-        let t1747: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1746;
-        let t1748: S = t1747 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1753: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1724;
-        let t1754: S = t1680 + t1753;
-        let t1755: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1740;
-        let t1756: S = t1685 + t1755;
-        let t1757: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1748;
-        let t1758: S = t1690 + t1757;
-        let t1759: S = t676 * t1754;
-        let t1760: S = t204 * t1756;
-        let t1761: S = t201 * t1759;
-        let t1762: S = t1760 + t1761;
-        let t1763: S = t204 * t1754;
-        let t1764: S = t206 * t1756;
-        let t1765: S = t201 * t1763;
-        let t1766: S = t1764 + t1765;
-        let t1767: S = -t1756;
-        let t1768: S = if ::mpc_runtime::Scalar::value(t201)
+        let t1738: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1737;
+        let t1739: S = t184 * t1725;
+        let t1740: S = t175 * t1738;
+        let t1741: S = t1739 + t1740;
+        let t1742: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1741;
+        let t1743: S = t1742 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1744: S = -t1727;
+        let t1745: S = if ::mpc_runtime::Scalar::value(t177)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1756
+            t1727
         } else {
-            t1767
+            t1744
         };
-        let t1769: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1768;
-        let t1770: S = t210 * t1756;
-        let t1771: S = t201 * t1769;
-        let t1772: S = t1770 + t1771;
-        let t1773: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1772;
-        let t1774: S = t1773 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1775: S = -t1758;
-        let t1776: S = if ::mpc_runtime::Scalar::value(t203)
+        let t1746: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1745;
+        let t1747: S = t190 * t1727;
+        let t1748: S = t177 * t1746;
+        let t1749: S = t1747 + t1748;
+        let t1750: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1749;
+        let t1751: S = t1750 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1756: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1727;
+        let t1757: S = t1682 + t1756;
+        let t1758: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1743;
+        let t1759: S = t1687 + t1758;
+        let t1760: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1751;
+        let t1761: S = t1692 + t1760;
+        let t1762: S = t676 * t1757;
+        let t1763: S = t204 * t1759;
+        let t1764: S = t201 * t1762;
+        let t1765: S = t1763 + t1764;
+        let t1766: S = t204 * t1757;
+        let t1767: S = t206 * t1759;
+        let t1768: S = t201 * t1766;
+        let t1769: S = t1767 + t1768;
+        let t1770: S = -t1759;
+        let t1771: S = if ::mpc_runtime::Scalar::value(t201)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1758
+            t1759
         } else {
-            t1775
+            t1770
         };
-        let t1777: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1776;
-        let t1778: S = t216 * t1758;
-        let t1779: S = t203 * t1777;
-        let t1780: S = t1778 + t1779;
-        let t1781: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1780;
-        let t1782: S = t1781 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1787: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1758;
-        let t1788: S = t1680 + t1787;
-        let t1789: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1774;
-        let t1790: S = t1685 + t1789;
-        let t1791: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1782;
-        let t1792: S = t1690 + t1791;
-        let t1793: S = t681 * t1788;
-        let t1794: S = t230 * t1790;
-        let t1795: S = t227 * t1793;
-        let t1796: S = t1794 + t1795;
-        let t1797: S = t230 * t1788;
-        let t1798: S = t232 * t1790;
-        let t1799: S = t227 * t1797;
-        let t1800: S = t1798 + t1799;
-        let t1801: S = -t1790;
-        let t1802: S = if ::mpc_runtime::Scalar::value(t227)
+        let t1772: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1771;
+        let t1773: S = t210 * t1759;
+        let t1774: S = t201 * t1772;
+        let t1775: S = t1773 + t1774;
+        let t1776: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1775;
+        let t1777: S = t1776 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1778: S = -t1761;
+        let t1779: S = if ::mpc_runtime::Scalar::value(t203)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1790
+            t1761
         } else {
-            t1801
+            t1778
         };
-        let t1803: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1802;
-        let t1804: S = t236 * t1790;
-        let t1805: S = t227 * t1803;
-        let t1806: S = t1804 + t1805;
-        let t1807: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1806;
-        let t1808: S = t1807 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1809: S = -t1792;
-        let t1810: S = if ::mpc_runtime::Scalar::value(t229)
+        let t1780: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1779;
+        let t1781: S = t216 * t1761;
+        let t1782: S = t203 * t1780;
+        let t1783: S = t1781 + t1782;
+        let t1784: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1783;
+        let t1785: S = t1784 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1790: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1761;
+        let t1791: S = t1682 + t1790;
+        let t1792: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1777;
+        let t1793: S = t1687 + t1792;
+        let t1794: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1785;
+        let t1795: S = t1692 + t1794;
+        let t1796: S = t681 * t1791;
+        let t1797: S = t230 * t1793;
+        let t1798: S = t227 * t1796;
+        let t1799: S = t1797 + t1798;
+        let t1800: S = t230 * t1791;
+        let t1801: S = t232 * t1793;
+        let t1802: S = t227 * t1800;
+        let t1803: S = t1801 + t1802;
+        let t1804: S = -t1793;
+        let t1805: S = if ::mpc_runtime::Scalar::value(t227)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1792
+            t1793
         } else {
-            t1809
+            t1804
         };
-        let t1811: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1810;
-        let t1812: S = t242 * t1792;
-        let t1813: S = t229 * t1811;
-        let t1814: S = t1812 + t1813;
-        let t1815: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1814;
-        let t1816: S = t1815 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1817: S = t1728 + t1762;
-        let t1818: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1817;
-        let t1819: S = t1694 + t1818;
-        let t1820: S = t1796 + t1819;
-        let t1821: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1820;
-        let t1822: S = t1672 + t1821;
-        let t1823: S = t1732 + t1766;
-        let t1824: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1823;
-        let t1825: S = t1698 + t1824;
-        let t1826: S = t1800 + t1825;
-        let t1827: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1826;
-        let t1828: S = t1676 + t1827;
-        let t1829: S = t1724 + t1758;
-        let t1830: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1829;
-        let t1831: S = t1690 + t1830;
-        let t1832: S = t1792 + t1831;
-        let t1833: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1832;
-        let t1834: S = t1680 + t1833;
-        let t1835: S = t1740 + t1774;
-        let t1836: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1835;
-        let t1837: S = t1706 + t1836;
-        let t1838: S = t1808 + t1837;
-        let t1839: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1838;
-        let t1840: S = t1685 + t1839;
-        let t1841: S = t1748 + t1782;
-        let t1842: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1841;
-        let t1843: S = t1714 + t1842;
-        let t1844: S = t1816 + t1843;
-        let t1845: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1844;
-        let t1846: S = t1690 + t1845;
-        let t1847: S = t690 * t1834;
-        let t1848: S = t276 * t1840;
-        let t1849: S = t269 * t1847;
-        let t1850: S = t1848 + t1849;
-        let t1851: S = t276 * t1834;
-        let t1852: S = t278 * t1840;
-        let t1853: S = t269 * t1851;
-        let t1854: S = t1852 + t1853;
-        let t1855: S = -t1840;
-        let t1856: S = if ::mpc_runtime::Scalar::value(t269)
+        let t1806: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1805;
+        let t1807: S = t236 * t1793;
+        let t1808: S = t227 * t1806;
+        let t1809: S = t1807 + t1808;
+        let t1810: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1809;
+        let t1811: S = t1810 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1812: S = -t1795;
+        let t1813: S = if ::mpc_runtime::Scalar::value(t229)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1840
+            t1795
         } else {
-            t1855
+            t1812
         };
-        let t1857: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1856;
-        let t1858: S = t282 * t1840;
-        let t1859: S = t269 * t1857;
-        let t1860: S = t1858 + t1859;
-        let t1861: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1860;
-        let t1862: S = t1861 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1863: S = -t1846;
-        let t1864: S = if ::mpc_runtime::Scalar::value(t275)
+        let t1814: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1813;
+        let t1815: S = t242 * t1795;
+        let t1816: S = t229 * t1814;
+        let t1817: S = t1815 + t1816;
+        let t1818: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1817;
+        let t1819: S = t1818 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1820: S = t1731 + t1765;
+        let t1821: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1820;
+        let t1822: S = t1696 + t1821;
+        let t1823: S = t1799 + t1822;
+        let t1824: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1823;
+        let t1825: S = t1674 + t1824;
+        let t1826: S = t1735 + t1769;
+        let t1827: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1826;
+        let t1828: S = t1700 + t1827;
+        let t1829: S = t1803 + t1828;
+        let t1830: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1829;
+        let t1831: S = t1678 + t1830;
+        let t1832: S = t1727 + t1761;
+        let t1833: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1832;
+        let t1834: S = t1692 + t1833;
+        let t1835: S = t1795 + t1834;
+        let t1836: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1835;
+        let t1837: S = t1682 + t1836;
+        let t1838: S = t1743 + t1777;
+        let t1839: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1838;
+        let t1840: S = t1708 + t1839;
+        let t1841: S = t1811 + t1840;
+        let t1842: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1841;
+        let t1843: S = t1687 + t1842;
+        let t1844: S = t1751 + t1785;
+        let t1845: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1844;
+        let t1846: S = t1716 + t1845;
+        let t1847: S = t1819 + t1846;
+        let t1848: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1847;
+        let t1849: S = t1692 + t1848;
+        let t1850: S = t690 * t1837;
+        let t1851: S = t276 * t1843;
+        let t1852: S = t269 * t1850;
+        let t1853: S = t1851 + t1852;
+        let t1854: S = t276 * t1837;
+        let t1855: S = t278 * t1843;
+        let t1856: S = t269 * t1854;
+        let t1857: S = t1855 + t1856;
+        let t1858: S = -t1843;
+        let t1859: S = if ::mpc_runtime::Scalar::value(t269)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1846
+            t1843
         } else {
-            t1863
+            t1858
         };
-        let t1865: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1864;
-        let t1866: S = t288 * t1846;
-        let t1867: S = t275 * t1865;
-        let t1868: S = t1866 + t1867;
-        let t1869: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1868;
-        let t1870: S = t1869 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1875: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1846;
-        let t1876: S = t1834 + t1875;
-        let t1877: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1862;
-        let t1878: S = t1840 + t1877;
-        let t1879: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1870;
-        let t1880: S = t1846 + t1879;
-        let t1881: S = t695 * t1876;
-        let t1882: S = t302 * t1878;
-        let t1883: S = t299 * t1881;
-        let t1884: S = t1882 + t1883;
-        let t1885: S = t302 * t1876;
-        let t1886: S = t304 * t1878;
-        let t1887: S = t299 * t1885;
-        let t1888: S = t1886 + t1887;
-        let t1889: S = -t1878;
-        let t1890: S = if ::mpc_runtime::Scalar::value(t299)
+        let t1860: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1859;
+        let t1861: S = t282 * t1843;
+        let t1862: S = t269 * t1860;
+        let t1863: S = t1861 + t1862;
+        let t1864: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1863;
+        let t1865: S = t1864 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1866: S = -t1849;
+        let t1867: S = if ::mpc_runtime::Scalar::value(t275)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1878
+            t1849
         } else {
-            t1889
+            t1866
         };
-        let t1891: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1890;
-        let t1892: S = t308 * t1878;
-        let t1893: S = t299 * t1891;
-        let t1894: S = t1892 + t1893;
-        let t1895: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1894;
-        let t1896: S = t1895 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1897: S = -t1880;
-        let t1898: S = if ::mpc_runtime::Scalar::value(t301)
+        let t1868: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1867;
+        let t1869: S = t288 * t1849;
+        let t1870: S = t275 * t1868;
+        let t1871: S = t1869 + t1870;
+        let t1872: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1871;
+        let t1873: S = t1872 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1878: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1849;
+        let t1879: S = t1837 + t1878;
+        let t1880: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1865;
+        let t1881: S = t1843 + t1880;
+        let t1882: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1873;
+        let t1883: S = t1849 + t1882;
+        let t1884: S = t695 * t1879;
+        let t1885: S = t302 * t1881;
+        let t1886: S = t299 * t1884;
+        let t1887: S = t1885 + t1886;
+        let t1888: S = t302 * t1879;
+        let t1889: S = t304 * t1881;
+        let t1890: S = t299 * t1888;
+        let t1891: S = t1889 + t1890;
+        let t1892: S = -t1881;
+        let t1893: S = if ::mpc_runtime::Scalar::value(t299)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1880
+            t1881
         } else {
-            t1897
+            t1892
         };
-        let t1899: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1898;
-        let t1900: S = t314 * t1880;
-        let t1901: S = t301 * t1899;
-        let t1902: S = t1900 + t1901;
-        let t1903: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1902;
-        let t1904: S = t1903 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1909: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1880;
-        let t1910: S = t1834 + t1909;
-        let t1911: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1896;
-        let t1912: S = t1840 + t1911;
-        let t1913: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1904;
-        let t1914: S = t1846 + t1913;
-        let t1915: S = t700 * t1910;
-        let t1916: S = t328 * t1912;
-        let t1917: S = t325 * t1915;
-        let t1918: S = t1916 + t1917;
-        let t1919: S = t328 * t1910;
-        let t1920: S = t330 * t1912;
-        let t1921: S = t325 * t1919;
-        let t1922: S = t1920 + t1921;
-        let t1923: S = -t1912;
-        let t1924: S = if ::mpc_runtime::Scalar::value(t325)
+        let t1894: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1893;
+        let t1895: S = t308 * t1881;
+        let t1896: S = t299 * t1894;
+        let t1897: S = t1895 + t1896;
+        let t1898: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1897;
+        let t1899: S = t1898 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1900: S = -t1883;
+        let t1901: S = if ::mpc_runtime::Scalar::value(t301)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1912
+            t1883
         } else {
-            t1923
+            t1900
         };
-        let t1925: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1924;
-        let t1926: S = t334 * t1912;
-        let t1927: S = t325 * t1925;
-        let t1928: S = t1926 + t1927;
-        let t1929: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1928;
-        let t1930: S = t1929 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1931: S = -t1914;
-        let t1932: S = if ::mpc_runtime::Scalar::value(t327)
+        let t1902: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1901;
+        let t1903: S = t314 * t1883;
+        let t1904: S = t301 * t1902;
+        let t1905: S = t1903 + t1904;
+        let t1906: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1905;
+        let t1907: S = t1906 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1912: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1883;
+        let t1913: S = t1837 + t1912;
+        let t1914: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1899;
+        let t1915: S = t1843 + t1914;
+        let t1916: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1907;
+        let t1917: S = t1849 + t1916;
+        let t1918: S = t700 * t1913;
+        let t1919: S = t328 * t1915;
+        let t1920: S = t325 * t1918;
+        let t1921: S = t1919 + t1920;
+        let t1922: S = t328 * t1913;
+        let t1923: S = t330 * t1915;
+        let t1924: S = t325 * t1922;
+        let t1925: S = t1923 + t1924;
+        let t1926: S = -t1915;
+        let t1927: S = if ::mpc_runtime::Scalar::value(t325)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1914
+            t1915
         } else {
-            t1931
+            t1926
         };
-        let t1933: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1932;
-        let t1934: S = t340 * t1914;
-        let t1935: S = t327 * t1933;
-        let t1936: S = t1934 + t1935;
-        let t1937: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1936;
-        let t1938: S = t1937 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1943: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1914;
-        let t1944: S = t1834 + t1943;
-        let t1945: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1930;
-        let t1946: S = t1840 + t1945;
-        let t1947: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1938;
-        let t1948: S = t1846 + t1947;
-        let t1949: S = t705 * t1944;
-        let t1950: S = t354 * t1946;
-        let t1951: S = t351 * t1949;
-        let t1952: S = t1950 + t1951;
-        let t1953: S = t354 * t1944;
-        let t1954: S = t356 * t1946;
-        let t1955: S = t351 * t1953;
-        let t1956: S = t1954 + t1955;
-        let t1957: S = -t1946;
-        let t1958: S = if ::mpc_runtime::Scalar::value(t351)
+        let t1928: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1927;
+        let t1929: S = t334 * t1915;
+        let t1930: S = t325 * t1928;
+        let t1931: S = t1929 + t1930;
+        let t1932: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1931;
+        let t1933: S = t1932 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1934: S = -t1917;
+        let t1935: S = if ::mpc_runtime::Scalar::value(t327)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1946
+            t1917
         } else {
-            t1957
+            t1934
         };
-        let t1959: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1958;
-        let t1960: S = t360 * t1946;
-        let t1961: S = t351 * t1959;
-        let t1962: S = t1960 + t1961;
-        let t1963: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1962;
-        let t1964: S = t1963 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1965: S = -t1948;
-        let t1966: S = if ::mpc_runtime::Scalar::value(t353)
+        let t1936: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1935;
+        let t1937: S = t340 * t1917;
+        let t1938: S = t327 * t1936;
+        let t1939: S = t1937 + t1938;
+        let t1940: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1939;
+        let t1941: S = t1940 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1946: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1917;
+        let t1947: S = t1837 + t1946;
+        let t1948: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1933;
+        let t1949: S = t1843 + t1948;
+        let t1950: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1941;
+        let t1951: S = t1849 + t1950;
+        let t1952: S = t705 * t1947;
+        let t1953: S = t354 * t1949;
+        let t1954: S = t351 * t1952;
+        let t1955: S = t1953 + t1954;
+        let t1956: S = t354 * t1947;
+        let t1957: S = t356 * t1949;
+        let t1958: S = t351 * t1956;
+        let t1959: S = t1957 + t1958;
+        let t1960: S = -t1949;
+        let t1961: S = if ::mpc_runtime::Scalar::value(t351)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1948
+            t1949
         } else {
-            t1965
+            t1960
         };
-        let t1967: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1966;
-        let t1968: S = t366 * t1948;
-        let t1969: S = t353 * t1967;
-        let t1970: S = t1968 + t1969;
-        let t1971: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1970;
-        let t1972: S = t1971 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1973: S = t1884 + t1918;
-        let t1974: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1973;
-        let t1975: S = t1850 + t1974;
-        let t1976: S = t1952 + t1975;
-        let t1977: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1976;
-        let t1978: S = t1822 + t1977;
-        let t1979: S = t1888 + t1922;
-        let t1980: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1979;
-        let t1981: S = t1854 + t1980;
-        let t1982: S = t1956 + t1981;
-        let t1983: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1982;
-        let t1984: S = t1828 + t1983;
-        let t1985: S = t1880 + t1914;
-        let t1986: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1985;
-        let t1987: S = t1846 + t1986;
-        let t1988: S = t1948 + t1987;
-        let t1989: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1988;
-        let t1990: S = t1834 + t1989;
-        let t1991: S = t1896 + t1930;
-        let t1992: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1991;
-        let t1993: S = t1862 + t1992;
-        let t1994: S = t1964 + t1993;
-        let t1995: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1994;
-        let t1996: S = t1840 + t1995;
-        let t1997: S = t1904 + t1938;
-        let t1998: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1997;
-        let t1999: S = t1870 + t1998;
-        let t2000: S = t1972 + t1999;
-        let t2001: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2000;
-        let t2002: S = t1846 + t2001;
-        let t2003: S = t714 * t1990;
-        let t2004: S = t400 * t1996;
-        let t2005: S = t393 * t2003;
-        let t2006: S = t2004 + t2005;
-        let t2007: S = t400 * t1990;
-        let t2008: S = t402 * t1996;
-        let t2009: S = t393 * t2007;
-        let t2010: S = t2008 + t2009;
-        let t2011: S = -t1996;
-        let t2012: S = if ::mpc_runtime::Scalar::value(t393)
+        let t1962: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1961;
+        let t1963: S = t360 * t1949;
+        let t1964: S = t351 * t1962;
+        let t1965: S = t1963 + t1964;
+        let t1966: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1965;
+        let t1967: S = t1966 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1968: S = -t1951;
+        let t1969: S = if ::mpc_runtime::Scalar::value(t353)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1996
+            t1951
         } else {
-            t2011
+            t1968
         };
-        let t2013: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2012;
-        let t2014: S = t406 * t1996;
-        let t2015: S = t393 * t2013;
-        let t2016: S = t2014 + t2015;
-        let t2017: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2016;
-        let t2018: S = t2017 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2019: S = -t2002;
-        let t2020: S = if ::mpc_runtime::Scalar::value(t399)
+        let t1970: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1969;
+        let t1971: S = t366 * t1951;
+        let t1972: S = t353 * t1970;
+        let t1973: S = t1971 + t1972;
+        let t1974: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1973;
+        let t1975: S = t1974 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1976: S = t1887 + t1921;
+        let t1977: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1976;
+        let t1978: S = t1853 + t1977;
+        let t1979: S = t1955 + t1978;
+        let t1980: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1979;
+        let t1981: S = t1825 + t1980;
+        let t1982: S = t1891 + t1925;
+        let t1983: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1982;
+        let t1984: S = t1857 + t1983;
+        let t1985: S = t1959 + t1984;
+        let t1986: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1985;
+        let t1987: S = t1831 + t1986;
+        let t1988: S = t1883 + t1917;
+        let t1989: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1988;
+        let t1990: S = t1849 + t1989;
+        let t1991: S = t1951 + t1990;
+        let t1992: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1991;
+        let t1993: S = t1837 + t1992;
+        let t1994: S = t1899 + t1933;
+        let t1995: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1994;
+        let t1996: S = t1865 + t1995;
+        let t1997: S = t1967 + t1996;
+        let t1998: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1997;
+        let t1999: S = t1843 + t1998;
+        let t2000: S = t1907 + t1941;
+        let t2001: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2000;
+        let t2002: S = t1873 + t2001;
+        let t2003: S = t1975 + t2002;
+        let t2004: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2003;
+        let t2005: S = t1849 + t2004;
+        let t2006: S = t714 * t1993;
+        let t2007: S = t400 * t1999;
+        let t2008: S = t393 * t2006;
+        let t2009: S = t2007 + t2008;
+        let t2010: S = t400 * t1993;
+        let t2011: S = t402 * t1999;
+        let t2012: S = t393 * t2010;
+        let t2013: S = t2011 + t2012;
+        let t2014: S = -t1999;
+        let t2015: S = if ::mpc_runtime::Scalar::value(t393)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2002
+            t1999
         } else {
-            t2019
+            t2014
         };
-        let t2021: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2020;
-        let t2022: S = t412 * t2002;
-        let t2023: S = t399 * t2021;
-        let t2024: S = t2022 + t2023;
-        let t2025: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2024;
-        let t2026: S = t2025 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2031: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2002;
-        let t2032: S = t1990 + t2031;
-        let t2033: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2018;
-        let t2034: S = t1996 + t2033;
-        let t2035: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2026;
-        let t2036: S = t2002 + t2035;
-        let t2037: S = t719 * t2032;
-        let t2038: S = t426 * t2034;
-        let t2039: S = t423 * t2037;
-        let t2040: S = t2038 + t2039;
-        let t2041: S = t426 * t2032;
-        let t2042: S = t428 * t2034;
-        let t2043: S = t423 * t2041;
-        let t2044: S = t2042 + t2043;
-        let t2045: S = -t2034;
-        let t2046: S = if ::mpc_runtime::Scalar::value(t423)
+        let t2016: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2015;
+        let t2017: S = t406 * t1999;
+        let t2018: S = t393 * t2016;
+        let t2019: S = t2017 + t2018;
+        let t2020: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2019;
+        let t2021: S = t2020 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2022: S = -t2005;
+        let t2023: S = if ::mpc_runtime::Scalar::value(t399)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2034
+            t2005
         } else {
-            t2045
+            t2022
         };
-        let t2047: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2046;
-        let t2048: S = t432 * t2034;
-        let t2049: S = t423 * t2047;
-        let t2050: S = t2048 + t2049;
-        let t2051: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2050;
-        let t2052: S = t2051 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2053: S = -t2036;
-        let t2054: S = if ::mpc_runtime::Scalar::value(t425)
+        let t2024: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2023;
+        let t2025: S = t412 * t2005;
+        let t2026: S = t399 * t2024;
+        let t2027: S = t2025 + t2026;
+        let t2028: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2027;
+        let t2029: S = t2028 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2034: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2005;
+        let t2035: S = t1993 + t2034;
+        let t2036: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2021;
+        let t2037: S = t1999 + t2036;
+        let t2038: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2029;
+        let t2039: S = t2005 + t2038;
+        let t2040: S = t719 * t2035;
+        let t2041: S = t426 * t2037;
+        let t2042: S = t423 * t2040;
+        let t2043: S = t2041 + t2042;
+        let t2044: S = t426 * t2035;
+        let t2045: S = t428 * t2037;
+        let t2046: S = t423 * t2044;
+        let t2047: S = t2045 + t2046;
+        let t2048: S = -t2037;
+        let t2049: S = if ::mpc_runtime::Scalar::value(t423)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2036
+            t2037
         } else {
-            t2053
+            t2048
         };
-        let t2055: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2054;
-        let t2056: S = t438 * t2036;
-        let t2057: S = t425 * t2055;
-        let t2058: S = t2056 + t2057;
-        let t2059: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2058;
-        let t2060: S = t2059 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2065: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2036;
-        let t2066: S = t1990 + t2065;
-        let t2067: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2052;
-        let t2068: S = t1996 + t2067;
-        let t2069: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2060;
-        let t2070: S = t2002 + t2069;
-        let t2071: S = t724 * t2066;
-        let t2072: S = t452 * t2068;
-        let t2073: S = t449 * t2071;
-        let t2074: S = t2072 + t2073;
-        let t2075: S = t452 * t2066;
-        let t2076: S = t454 * t2068;
-        let t2077: S = t449 * t2075;
-        let t2078: S = t2076 + t2077;
-        let t2079: S = -t2068;
-        let t2080: S = if ::mpc_runtime::Scalar::value(t449)
+        let t2050: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2049;
+        let t2051: S = t432 * t2037;
+        let t2052: S = t423 * t2050;
+        let t2053: S = t2051 + t2052;
+        let t2054: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2053;
+        let t2055: S = t2054 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2056: S = -t2039;
+        let t2057: S = if ::mpc_runtime::Scalar::value(t425)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2068
+            t2039
         } else {
-            t2079
+            t2056
         };
-        let t2081: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2080;
-        let t2082: S = t458 * t2068;
-        let t2083: S = t449 * t2081;
-        let t2084: S = t2082 + t2083;
-        let t2085: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2084;
-        let t2086: S = t2085 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2087: S = -t2070;
-        let t2088: S = if ::mpc_runtime::Scalar::value(t451)
+        let t2058: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2057;
+        let t2059: S = t438 * t2039;
+        let t2060: S = t425 * t2058;
+        let t2061: S = t2059 + t2060;
+        let t2062: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2061;
+        let t2063: S = t2062 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2068: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2039;
+        let t2069: S = t1993 + t2068;
+        let t2070: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2055;
+        let t2071: S = t1999 + t2070;
+        let t2072: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2063;
+        let t2073: S = t2005 + t2072;
+        let t2074: S = t724 * t2069;
+        let t2075: S = t452 * t2071;
+        let t2076: S = t449 * t2074;
+        let t2077: S = t2075 + t2076;
+        let t2078: S = t452 * t2069;
+        let t2079: S = t454 * t2071;
+        let t2080: S = t449 * t2078;
+        let t2081: S = t2079 + t2080;
+        let t2082: S = -t2071;
+        let t2083: S = if ::mpc_runtime::Scalar::value(t449)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2070
+            t2071
         } else {
-            t2087
+            t2082
         };
-        let t2089: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2088;
-        let t2090: S = t464 * t2070;
-        let t2091: S = t451 * t2089;
-        let t2092: S = t2090 + t2091;
-        let t2093: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2092;
-        let t2094: S = t2093 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2099: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2070;
-        let t2100: S = t1990 + t2099;
-        let t2101: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2086;
-        let t2102: S = t1996 + t2101;
-        let t2103: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2094;
-        let t2104: S = t2002 + t2103;
-        let t2105: S = t729 * t2100;
-        let t2106: S = t478 * t2102;
-        let t2107: S = t475 * t2105;
-        let t2108: S = t2106 + t2107;
-        let t2109: S = t478 * t2100;
-        let t2110: S = t480 * t2102;
-        let t2111: S = t475 * t2109;
-        let t2112: S = t2110 + t2111;
-        let t2113: S = -t2102;
-        let t2114: S = if ::mpc_runtime::Scalar::value(t475)
+        let t2084: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2083;
+        let t2085: S = t458 * t2071;
+        let t2086: S = t449 * t2084;
+        let t2087: S = t2085 + t2086;
+        let t2088: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2087;
+        let t2089: S = t2088 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2090: S = -t2073;
+        let t2091: S = if ::mpc_runtime::Scalar::value(t451)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2102
+            t2073
         } else {
-            t2113
+            t2090
         };
-        let t2115: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2114;
-        let t2116: S = t484 * t2102;
-        let t2117: S = t475 * t2115;
-        let t2118: S = t2116 + t2117;
-        let t2119: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2118;
-        let t2120: S = t2119 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2121: S = -t2104;
-        let t2122: S = if ::mpc_runtime::Scalar::value(t477)
+        let t2092: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2091;
+        let t2093: S = t464 * t2073;
+        let t2094: S = t451 * t2092;
+        let t2095: S = t2093 + t2094;
+        let t2096: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2095;
+        let t2097: S = t2096 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2102: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2073;
+        let t2103: S = t1993 + t2102;
+        let t2104: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2089;
+        let t2105: S = t1999 + t2104;
+        let t2106: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2097;
+        let t2107: S = t2005 + t2106;
+        let t2108: S = t729 * t2103;
+        let t2109: S = t478 * t2105;
+        let t2110: S = t475 * t2108;
+        let t2111: S = t2109 + t2110;
+        let t2112: S = t478 * t2103;
+        let t2113: S = t480 * t2105;
+        let t2114: S = t475 * t2112;
+        let t2115: S = t2113 + t2114;
+        let t2116: S = -t2105;
+        let t2117: S = if ::mpc_runtime::Scalar::value(t475)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2104
+            t2105
         } else {
-            t2121
+            t2116
         };
-        let t2123: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2122;
-        let t2124: S = t490 * t2104;
-        let t2125: S = t477 * t2123;
-        let t2126: S = t2124 + t2125;
-        let t2127: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2126;
-        let t2128: S = t2127 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2129: S = t2040 + t2074;
-        let t2130: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2129;
-        let t2131: S = t2006 + t2130;
-        let t2132: S = t2108 + t2131;
-        let t2133: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2132;
-        let t2134: S = t1978 + t2133;
-        let t2135: S = t2044 + t2078;
-        let t2136: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2135;
-        let t2137: S = t2010 + t2136;
-        let t2138: S = t2112 + t2137;
-        let t2139: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2138;
-        let t2140: S = t1984 + t2139;
-        let t2141: S = t2036 + t2070;
-        let t2142: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2141;
-        let t2143: S = t2002 + t2142;
-        let t2144: S = t2104 + t2143;
-        let t2145: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2144;
-        let t2146: S = t1990 + t2145;
-        let t2147: S = t2052 + t2086;
-        let t2148: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2147;
-        let t2149: S = t2018 + t2148;
-        let t2150: S = t2120 + t2149;
-        let t2151: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2150;
-        let t2152: S = t1996 + t2151;
-        let t2153: S = t2060 + t2094;
-        let t2154: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2153;
-        let t2155: S = t2026 + t2154;
-        let t2156: S = t2128 + t2155;
-        let t2157: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2156;
-        let t2158: S = t2002 + t2157;
-        let t2159: S = t738 * t2146;
-        let t2160: S = t524 * t2152;
-        let t2161: S = t517 * t2159;
-        let t2162: S = t2160 + t2161;
-        let t2163: S = t524 * t2146;
-        let t2164: S = t526 * t2152;
-        let t2165: S = t517 * t2163;
-        let t2166: S = t2164 + t2165;
-        let t2167: S = -t2152;
-        let t2168: S = if ::mpc_runtime::Scalar::value(t517)
+        let t2118: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2117;
+        let t2119: S = t484 * t2105;
+        let t2120: S = t475 * t2118;
+        let t2121: S = t2119 + t2120;
+        let t2122: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2121;
+        let t2123: S = t2122 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2124: S = -t2107;
+        let t2125: S = if ::mpc_runtime::Scalar::value(t477)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2152
+            t2107
         } else {
-            t2167
+            t2124
         };
-        let t2169: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2168;
-        let t2170: S = t530 * t2152;
-        let t2171: S = t517 * t2169;
-        let t2172: S = t2170 + t2171;
-        let t2173: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2172;
-        let t2174: S = t2173 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2175: S = -t2158;
-        let t2176: S = if ::mpc_runtime::Scalar::value(t523)
+        let t2126: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2125;
+        let t2127: S = t490 * t2107;
+        let t2128: S = t477 * t2126;
+        let t2129: S = t2127 + t2128;
+        let t2130: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2129;
+        let t2131: S = t2130 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2132: S = t2043 + t2077;
+        let t2133: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2132;
+        let t2134: S = t2009 + t2133;
+        let t2135: S = t2111 + t2134;
+        let t2136: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2135;
+        let t2137: S = t1981 + t2136;
+        let t2138: S = t2047 + t2081;
+        let t2139: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2138;
+        let t2140: S = t2013 + t2139;
+        let t2141: S = t2115 + t2140;
+        let t2142: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2141;
+        let t2143: S = t1987 + t2142;
+        let t2144: S = t2039 + t2073;
+        let t2145: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2144;
+        let t2146: S = t2005 + t2145;
+        let t2147: S = t2107 + t2146;
+        let t2148: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2147;
+        let t2149: S = t1993 + t2148;
+        let t2150: S = t2055 + t2089;
+        let t2151: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2150;
+        let t2152: S = t2021 + t2151;
+        let t2153: S = t2123 + t2152;
+        let t2154: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2153;
+        let t2155: S = t1999 + t2154;
+        let t2156: S = t2063 + t2097;
+        let t2157: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2156;
+        let t2158: S = t2029 + t2157;
+        let t2159: S = t2131 + t2158;
+        let t2160: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2159;
+        let t2161: S = t2005 + t2160;
+        let t2162: S = t738 * t2149;
+        let t2163: S = t524 * t2155;
+        let t2164: S = t517 * t2162;
+        let t2165: S = t2163 + t2164;
+        let t2166: S = t524 * t2149;
+        let t2167: S = t526 * t2155;
+        let t2168: S = t517 * t2166;
+        let t2169: S = t2167 + t2168;
+        let t2170: S = -t2155;
+        let t2171: S = if ::mpc_runtime::Scalar::value(t517)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2158
+            t2155
         } else {
-            t2175
+            t2170
         };
-        let t2177: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2176;
-        let t2178: S = t536 * t2158;
-        let t2179: S = t523 * t2177;
-        let t2180: S = t2178 + t2179;
-        let t2181: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2180;
-        let t2182: S = t2181 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2187: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2158;
-        let t2188: S = t2146 + t2187;
-        let t2189: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2174;
-        let t2190: S = t2152 + t2189;
-        let t2191: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2182;
-        let t2192: S = t2158 + t2191;
-        let t2193: S = t743 * t2188;
-        let t2194: S = t550 * t2190;
-        let t2195: S = t547 * t2193;
-        let t2196: S = t2194 + t2195;
-        let t2197: S = t550 * t2188;
-        let t2198: S = t552 * t2190;
-        let t2199: S = t547 * t2197;
-        let t2200: S = t2198 + t2199;
-        let t2201: S = -t2190;
-        let t2202: S = if ::mpc_runtime::Scalar::value(t547)
+        let t2172: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2171;
+        let t2173: S = t530 * t2155;
+        let t2174: S = t517 * t2172;
+        let t2175: S = t2173 + t2174;
+        let t2176: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2175;
+        let t2177: S = t2176 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2178: S = -t2161;
+        let t2179: S = if ::mpc_runtime::Scalar::value(t523)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2190
+            t2161
         } else {
-            t2201
+            t2178
         };
-        let t2203: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2202;
-        let t2204: S = t556 * t2190;
-        let t2205: S = t547 * t2203;
-        let t2206: S = t2204 + t2205;
-        let t2207: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2206;
-        let t2208: S = t2207 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2209: S = -t2192;
-        let t2210: S = if ::mpc_runtime::Scalar::value(t549)
+        let t2180: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2179;
+        let t2181: S = t536 * t2161;
+        let t2182: S = t523 * t2180;
+        let t2183: S = t2181 + t2182;
+        let t2184: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2183;
+        let t2185: S = t2184 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2190: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2161;
+        let t2191: S = t2149 + t2190;
+        let t2192: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2177;
+        let t2193: S = t2155 + t2192;
+        let t2194: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2185;
+        let t2195: S = t2161 + t2194;
+        let t2196: S = t743 * t2191;
+        let t2197: S = t550 * t2193;
+        let t2198: S = t547 * t2196;
+        let t2199: S = t2197 + t2198;
+        let t2200: S = t550 * t2191;
+        let t2201: S = t552 * t2193;
+        let t2202: S = t547 * t2200;
+        let t2203: S = t2201 + t2202;
+        let t2204: S = -t2193;
+        let t2205: S = if ::mpc_runtime::Scalar::value(t547)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2192
+            t2193
         } else {
-            t2209
+            t2204
         };
-        let t2211: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2210;
-        let t2212: S = t562 * t2192;
-        let t2213: S = t549 * t2211;
-        let t2214: S = t2212 + t2213;
-        let t2215: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2214;
-        let t2216: S = t2215 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2221: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2192;
-        let t2222: S = t2146 + t2221;
-        let t2223: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2208;
-        let t2224: S = t2152 + t2223;
-        let t2225: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2216;
-        let t2226: S = t2158 + t2225;
-        let t2227: S = t748 * t2222;
-        let t2228: S = t576 * t2224;
-        let t2229: S = t573 * t2227;
-        let t2230: S = t2228 + t2229;
-        let t2231: S = t576 * t2222;
-        let t2232: S = t578 * t2224;
-        let t2233: S = t573 * t2231;
-        let t2234: S = t2232 + t2233;
-        let t2235: S = -t2224;
-        let t2236: S = if ::mpc_runtime::Scalar::value(t573)
+        let t2206: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2205;
+        let t2207: S = t556 * t2193;
+        let t2208: S = t547 * t2206;
+        let t2209: S = t2207 + t2208;
+        let t2210: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2209;
+        let t2211: S = t2210 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2212: S = -t2195;
+        let t2213: S = if ::mpc_runtime::Scalar::value(t549)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2224
+            t2195
         } else {
-            t2235
+            t2212
         };
-        let t2237: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2236;
-        let t2238: S = t582 * t2224;
-        let t2239: S = t573 * t2237;
-        let t2240: S = t2238 + t2239;
-        let t2241: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2240;
-        let t2242: S = t2241 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2243: S = -t2226;
-        let t2244: S = if ::mpc_runtime::Scalar::value(t575)
+        let t2214: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2213;
+        let t2215: S = t562 * t2195;
+        let t2216: S = t549 * t2214;
+        let t2217: S = t2215 + t2216;
+        let t2218: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2217;
+        let t2219: S = t2218 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2224: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2195;
+        let t2225: S = t2149 + t2224;
+        let t2226: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2211;
+        let t2227: S = t2155 + t2226;
+        let t2228: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2219;
+        let t2229: S = t2161 + t2228;
+        let t2230: S = t748 * t2225;
+        let t2231: S = t576 * t2227;
+        let t2232: S = t573 * t2230;
+        let t2233: S = t2231 + t2232;
+        let t2234: S = t576 * t2225;
+        let t2235: S = t578 * t2227;
+        let t2236: S = t573 * t2234;
+        let t2237: S = t2235 + t2236;
+        let t2238: S = -t2227;
+        let t2239: S = if ::mpc_runtime::Scalar::value(t573)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2226
+            t2227
         } else {
-            t2243
+            t2238
         };
-        let t2245: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2244;
-        let t2246: S = t588 * t2226;
-        let t2247: S = t575 * t2245;
-        let t2248: S = t2246 + t2247;
-        let t2249: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2248;
-        let t2250: S = t2249 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2255: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2226;
-        let t2256: S = t2146 + t2255;
-        let t2257: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2242;
-        let t2258: S = t2152 + t2257;
-        let t2259: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2250;
-        let t2260: S = t2158 + t2259;
-        let t2261: S = t753 * t2256;
-        let t2262: S = t602 * t2258;
-        let t2263: S = t599 * t2261;
-        let t2264: S = t2262 + t2263;
-        let t2265: S = t602 * t2256;
-        let t2266: S = t604 * t2258;
-        let t2267: S = t599 * t2265;
-        let t2268: S = t2266 + t2267;
-        let t2269: S = -t2258;
-        let t2270: S = if ::mpc_runtime::Scalar::value(t599)
+        let t2240: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2239;
+        let t2241: S = t582 * t2227;
+        let t2242: S = t573 * t2240;
+        let t2243: S = t2241 + t2242;
+        let t2244: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2243;
+        let t2245: S = t2244 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2246: S = -t2229;
+        let t2247: S = if ::mpc_runtime::Scalar::value(t575)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2258
+            t2229
         } else {
-            t2269
+            t2246
         };
-        let t2271: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2270;
-        let t2272: S = t608 * t2258;
-        let t2273: S = t599 * t2271;
-        let t2274: S = t2272 + t2273;
-        let t2275: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2274;
-        let t2276: S = t2275 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2277: S = -t2260;
-        let t2278: S = if ::mpc_runtime::Scalar::value(t601)
+        let t2248: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2247;
+        let t2249: S = t588 * t2229;
+        let t2250: S = t575 * t2248;
+        let t2251: S = t2249 + t2250;
+        let t2252: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2251;
+        let t2253: S = t2252 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2258: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2229;
+        let t2259: S = t2149 + t2258;
+        let t2260: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2245;
+        let t2261: S = t2155 + t2260;
+        let t2262: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2253;
+        let t2263: S = t2161 + t2262;
+        let t2264: S = t753 * t2259;
+        let t2265: S = t602 * t2261;
+        let t2266: S = t599 * t2264;
+        let t2267: S = t2265 + t2266;
+        let t2268: S = t602 * t2259;
+        let t2269: S = t604 * t2261;
+        let t2270: S = t599 * t2268;
+        let t2271: S = t2269 + t2270;
+        let t2272: S = -t2261;
+        let t2273: S = if ::mpc_runtime::Scalar::value(t599)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2260
+            t2261
         } else {
-            t2277
+            t2272
         };
-        let t2279: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2278;
-        let t2280: S = t614 * t2260;
-        let t2281: S = t601 * t2279;
-        let t2282: S = t2280 + t2281;
-        let t2283: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2282;
-        let t2284: S = t2283 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2285: S = t2196 + t2230;
-        let t2286: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2285;
-        let t2287: S = t2162 + t2286;
-        let t2288: S = t2264 + t2287;
-        let t2289: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2288;
-        let t2290: S = t2134 + t2289;
-        let t2291: S = t2200 + t2234;
-        let t2292: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2291;
-        let t2293: S = t2166 + t2292;
-        let t2294: S = t2268 + t2293;
-        let t2295: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2294;
-        let t2296: S = t2140 + t2295;
-        let t2297: S = t2192 + t2226;
-        let t2298: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2297;
-        let t2299: S = t2158 + t2298;
-        let t2300: S = t2260 + t2299;
-        let t2301: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2300;
-        let t2302: S = t2146 + t2301;
-        let t2303: S = t2208 + t2242;
-        let t2304: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2303;
-        let t2305: S = t2174 + t2304;
-        let t2306: S = t2276 + t2305;
-        let t2307: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2306;
-        let t2308: S = t2152 + t2307;
-        let t2309: S = t2216 + t2250;
-        let t2310: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2309;
-        let t2311: S = t2182 + t2310;
-        let t2312: S = t2284 + t2311;
-        let t2313: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2312;
-        let t2314: S = t2158 + t2313;
-        let t2316: S = if ::mpc_runtime::Scalar::value(t50)
+        let t2274: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2273;
+        let t2275: S = t608 * t2261;
+        let t2276: S = t599 * t2274;
+        let t2277: S = t2275 + t2276;
+        let t2278: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2277;
+        let t2279: S = t2278 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2280: S = -t2263;
+        let t2281: S = if ::mpc_runtime::Scalar::value(t601)
+            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
+        {
+            t2263
+        } else {
+            t2280
+        };
+        let t2282: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2281;
+        let t2283: S = t614 * t2263;
+        let t2284: S = t601 * t2282;
+        let t2285: S = t2283 + t2284;
+        let t2286: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2285;
+        let t2287: S = t2286 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2288: S = t2199 + t2233;
+        let t2289: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2288;
+        let t2290: S = t2165 + t2289;
+        let t2291: S = t2267 + t2290;
+        let t2292: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2291;
+        let t2293: S = t2137 + t2292;
+        let t2294: S = t2203 + t2237;
+        let t2295: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2294;
+        let t2296: S = t2169 + t2295;
+        let t2297: S = t2271 + t2296;
+        let t2298: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2297;
+        let t2299: S = t2143 + t2298;
+        let t2300: S = t2195 + t2229;
+        let t2301: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2300;
+        let t2302: S = t2161 + t2301;
+        let t2303: S = t2263 + t2302;
+        let t2304: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2303;
+        let t2305: S = t2149 + t2304;
+        let t2306: S = t2211 + t2245;
+        let t2307: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2306;
+        let t2308: S = t2177 + t2307;
+        let t2309: S = t2279 + t2308;
+        let t2310: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2309;
+        let t2311: S = t2155 + t2310;
+        let t2312: S = t2219 + t2253;
+        let t2313: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2312;
+        let t2314: S = t2185 + t2313;
+        let t2315: S = t2287 + t2314;
+        let t2316: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2315;
+        let t2317: S = t2161 + t2316;
+        let t2319: S = if ::mpc_runtime::Scalar::value(t50)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
             <S as ::mpc_runtime::Scalar>::constant(0.23809523809523814)
         } else {
             <S as ::mpc_runtime::Scalar>::constant(-0.23809523809523814)
         };
-        let t2317: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2316;
-        let t2318: S = t63 * <S as ::mpc_runtime::Scalar>::constant(0.23809523809523814);
-        let t2319: S = t50 * t2317;
-        let t2320: S = t2318 + t2319;
-        let t2321: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2320;
-        let t2322: S = t2321 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2324: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2322;
-        let t2325: S = t656
-            * <S as ::mpc_runtime::Scalar>::constant(0.0011904761904761908);
-        let t2326: S = t74 * t2325;
-        let t2327: S = t1617 + t2326;
-        let t2328: S = t77
+        let t2320: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2319;
+        let t2321: S = t63 * <S as ::mpc_runtime::Scalar>::constant(0.23809523809523814);
+        let t2322: S = t50 * t2320;
+        let t2323: S = t2321 + t2322;
+        let t2324: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2323;
+        let t2325: S = t2324 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2327: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2325;
+        let t2328: S = t656
             * <S as ::mpc_runtime::Scalar>::constant(0.0011904761904761908);
         let t2329: S = t74 * t2328;
-        let t2330: S = t1621 + t2329;
-        let t2331: S = -t2324;
-        let t2332: S = if ::mpc_runtime::Scalar::value(t76)
+        let t2330: S = t1618 + t2329;
+        let t2331: S = t77
+            * <S as ::mpc_runtime::Scalar>::constant(0.0011904761904761908);
+        let t2332: S = t74 * t2331;
+        let t2333: S = t1622 + t2332;
+        let t2334: S = -t2327;
+        let t2335: S = if ::mpc_runtime::Scalar::value(t76)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2324
+            t2327
         } else {
-            t2331
+            t2334
         };
-        let t2333: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2332;
-        let t2334: S = t89 * t2324;
-        let t2335: S = t76 * t2333;
-        let t2336: S = t2334 + t2335;
-        let t2337: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2336;
-        let t2338: S = t2337 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2341: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2324;
-        let t2342: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2338;
-        let t2343: S = t659 * t2341;
-        let t2344: S = t101 * t2343;
-        let t2345: S = t1646 + t2344;
-        let t2346: S = t104 * t2341;
+        let t2336: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2335;
+        let t2337: S = t89 * t2327;
+        let t2338: S = t76 * t2336;
+        let t2339: S = t2337 + t2338;
+        let t2340: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2339;
+        let t2341: S = t2340 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2344: S = <S as ::mpc_runtime::Scalar>::constant(0.00005) * t2325;
+        let t2345: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2341;
+        let t2346: S = t659 * t2344;
         let t2347: S = t101 * t2346;
-        let t2348: S = t1650 + t2347;
-        let t2349: S = -t2342;
-        let t2350: S = if ::mpc_runtime::Scalar::value(t103)
+        let t2348: S = t1648 + t2347;
+        let t2349: S = t104 * t2344;
+        let t2350: S = t101 * t2349;
+        let t2351: S = t1652 + t2350;
+        let t2352: S = -t2345;
+        let t2353: S = if ::mpc_runtime::Scalar::value(t103)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2342
+            t2345
         } else {
-            t2349
+            t2352
         };
-        let t2351: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2350;
-        let t2352: S = t116 * t2342;
-        let t2353: S = t103 * t2351;
-        let t2354: S = t2352 + t2353;
-        let t2355: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2354;
-        let t2356: S = t2355 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2357: S = t1593 + t2327;
-        let t2358: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2357;
-        let t2359: S = t2345 + t2358;
-        let t2360: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2359;
-        let t2361: S = t1594 + t2330;
-        let t2362: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2361;
-        let t2363: S = t2348 + t2362;
-        let t2364: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2363;
-        let t2365: S = <S as ::mpc_runtime::Scalar>::constant(0.23809523809523814)
-            + t2324;
-        let t2366: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2365;
-        let t2367: S = t2342 + t2366;
-        let t2368: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2367;
-        let t2369: S = t2322 + t2338;
-        let t2370: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2369;
-        let t2371: S = <S as ::mpc_runtime::Scalar>::constant(47.61904761904763) + t2370;
-        let t2372: S = t2356 + t2371;
-        let t2373: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2372;
-        let t2374: S = t666 * t2368;
-        let t2375: S = t145 * t2374;
-        let t2376: S = t1692 + t2375;
-        let t2377: S = t152 * t2368;
+        let t2354: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2353;
+        let t2355: S = t116 * t2345;
+        let t2356: S = t103 * t2354;
+        let t2357: S = t2355 + t2356;
+        let t2358: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2357;
+        let t2359: S = t2358 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2360: S = t1593 + t2330;
+        let t2361: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2360;
+        let t2362: S = t2348 + t2361;
+        let t2363: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2362;
+        let t2364: S = t1594 + t2333;
+        let t2365: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2364;
+        let t2366: S = t2351 + t2365;
+        let t2367: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2366;
+        let t2368: S = <S as ::mpc_runtime::Scalar>::constant(0.23809523809523814)
+            + t2327;
+        let t2369: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2368;
+        let t2370: S = t2345 + t2369;
+        let t2371: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2370;
+        let t2372: S = t2325 + t2341;
+        let t2373: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2372;
+        let t2374: S = <S as ::mpc_runtime::Scalar>::constant(47.61904761904763) + t2373;
+        let t2375: S = t2359 + t2374;
+        let t2376: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2375;
+        let t2377: S = t666 * t2371;
         let t2378: S = t145 * t2377;
-        let t2379: S = t1696 + t2378;
-        let t2380: S = -t2373;
-        let t2381: S = if ::mpc_runtime::Scalar::value(t151)
+        let t2379: S = t1694 + t2378;
+        let t2380: S = t152 * t2371;
+        let t2381: S = t145 * t2380;
+        let t2382: S = t1698 + t2381;
+        let t2383: S = -t2376;
+        let t2384: S = if ::mpc_runtime::Scalar::value(t151)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2373
+            t2376
         } else {
-            t2380
+            t2383
         };
-        let t2382: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2381;
-        let t2383: S = t164 * t2373;
-        let t2384: S = t151 * t2382;
-        let t2385: S = t2383 + t2384;
-        let t2386: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2385;
-        let t2387: S = t2386 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2392: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2373;
-        let t2393: S = t2368 + t2392;
-        let t2394: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2387;
-        let t2395: S = t2373 + t2394;
-        let t2396: S = t671 * t2393;
-        let t2397: S = t175 * t2396;
-        let t2398: S = t1726 + t2397;
-        let t2399: S = t178 * t2393;
+        let t2385: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2384;
+        let t2386: S = t164 * t2376;
+        let t2387: S = t151 * t2385;
+        let t2388: S = t2386 + t2387;
+        let t2389: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2388;
+        let t2390: S = t2389 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2395: S = <S as ::mpc_runtime::Scalar>::constant(0.000008333333333333334)
+            * t2375;
+        let t2396: S = t2371 + t2395;
+        let t2397: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2390;
+        let t2398: S = t2376 + t2397;
+        let t2399: S = t671 * t2396;
         let t2400: S = t175 * t2399;
-        let t2401: S = t1730 + t2400;
-        let t2402: S = -t2395;
-        let t2403: S = if ::mpc_runtime::Scalar::value(t177)
+        let t2401: S = t1729 + t2400;
+        let t2402: S = t178 * t2396;
+        let t2403: S = t175 * t2402;
+        let t2404: S = t1733 + t2403;
+        let t2405: S = -t2398;
+        let t2406: S = if ::mpc_runtime::Scalar::value(t177)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2395
+            t2398
         } else {
-            t2402
+            t2405
         };
-        let t2404: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2403;
-        let t2405: S = t190 * t2395;
-        let t2406: S = t177 * t2404;
-        let t2407: S = t2405 + t2406;
-        let t2408: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2407;
-        let t2409: S = t2408 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2414: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2395;
-        let t2415: S = t2368 + t2414;
-        let t2416: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2409;
-        let t2417: S = t2373 + t2416;
-        let t2418: S = t676 * t2415;
-        let t2419: S = t201 * t2418;
-        let t2420: S = t1760 + t2419;
-        let t2421: S = t204 * t2415;
+        let t2407: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2406;
+        let t2408: S = t190 * t2398;
+        let t2409: S = t177 * t2407;
+        let t2410: S = t2408 + t2409;
+        let t2411: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2410;
+        let t2412: S = t2411 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2417: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2398;
+        let t2418: S = t2371 + t2417;
+        let t2419: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2412;
+        let t2420: S = t2376 + t2419;
+        let t2421: S = t676 * t2418;
         let t2422: S = t201 * t2421;
-        let t2423: S = t1764 + t2422;
-        let t2424: S = -t2417;
-        let t2425: S = if ::mpc_runtime::Scalar::value(t203)
+        let t2423: S = t1763 + t2422;
+        let t2424: S = t204 * t2418;
+        let t2425: S = t201 * t2424;
+        let t2426: S = t1767 + t2425;
+        let t2427: S = -t2420;
+        let t2428: S = if ::mpc_runtime::Scalar::value(t203)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2417
+            t2420
         } else {
-            t2424
+            t2427
         };
-        let t2426: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2425;
-        let t2427: S = t216 * t2417;
-        let t2428: S = t203 * t2426;
-        let t2429: S = t2427 + t2428;
-        let t2430: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2429;
-        let t2431: S = t2430 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2436: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2417;
-        let t2437: S = t2368 + t2436;
-        let t2438: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2431;
-        let t2439: S = t2373 + t2438;
-        let t2440: S = t681 * t2437;
-        let t2441: S = t227 * t2440;
-        let t2442: S = t1794 + t2441;
-        let t2443: S = t230 * t2437;
+        let t2429: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2428;
+        let t2430: S = t216 * t2420;
+        let t2431: S = t203 * t2429;
+        let t2432: S = t2430 + t2431;
+        let t2433: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2432;
+        let t2434: S = t2433 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2439: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2420;
+        let t2440: S = t2371 + t2439;
+        let t2441: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2434;
+        let t2442: S = t2376 + t2441;
+        let t2443: S = t681 * t2440;
         let t2444: S = t227 * t2443;
-        let t2445: S = t1798 + t2444;
-        let t2446: S = -t2439;
-        let t2447: S = if ::mpc_runtime::Scalar::value(t229)
+        let t2445: S = t1797 + t2444;
+        let t2446: S = t230 * t2440;
+        let t2447: S = t227 * t2446;
+        let t2448: S = t1801 + t2447;
+        let t2449: S = -t2442;
+        let t2450: S = if ::mpc_runtime::Scalar::value(t229)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2439
+            t2442
         } else {
-            t2446
+            t2449
         };
-        let t2448: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2447;
-        let t2449: S = t242 * t2439;
-        let t2450: S = t229 * t2448;
-        let t2451: S = t2449 + t2450;
-        let t2452: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2451;
-        let t2453: S = t2452 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2454: S = t2398 + t2420;
-        let t2455: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2454;
-        let t2456: S = t2376 + t2455;
-        let t2457: S = t2442 + t2456;
-        let t2458: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2457;
-        let t2459: S = t2360 + t2458;
-        let t2460: S = t2401 + t2423;
-        let t2461: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2460;
-        let t2462: S = t2379 + t2461;
-        let t2463: S = t2445 + t2462;
-        let t2464: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2463;
-        let t2465: S = t2364 + t2464;
-        let t2466: S = t2395 + t2417;
-        let t2467: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2466;
-        let t2468: S = t2373 + t2467;
-        let t2469: S = t2439 + t2468;
-        let t2470: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2469;
-        let t2471: S = t2368 + t2470;
-        let t2472: S = t2409 + t2431;
-        let t2473: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2472;
-        let t2474: S = t2387 + t2473;
-        let t2475: S = t2453 + t2474;
-        let t2476: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2475;
-        let t2477: S = t2373 + t2476;
-        let t2478: S = t690 * t2471;
-        let t2479: S = t269 * t2478;
-        let t2480: S = t1848 + t2479;
-        let t2481: S = t276 * t2471;
+        let t2451: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2450;
+        let t2452: S = t242 * t2442;
+        let t2453: S = t229 * t2451;
+        let t2454: S = t2452 + t2453;
+        let t2455: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2454;
+        let t2456: S = t2455 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2457: S = t2401 + t2423;
+        let t2458: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2457;
+        let t2459: S = t2379 + t2458;
+        let t2460: S = t2445 + t2459;
+        let t2461: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2460;
+        let t2462: S = t2363 + t2461;
+        let t2463: S = t2404 + t2426;
+        let t2464: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2463;
+        let t2465: S = t2382 + t2464;
+        let t2466: S = t2448 + t2465;
+        let t2467: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2466;
+        let t2468: S = t2367 + t2467;
+        let t2469: S = t2398 + t2420;
+        let t2470: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2469;
+        let t2471: S = t2376 + t2470;
+        let t2472: S = t2442 + t2471;
+        let t2473: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2472;
+        let t2474: S = t2371 + t2473;
+        let t2475: S = t2412 + t2434;
+        let t2476: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2475;
+        let t2477: S = t2390 + t2476;
+        let t2478: S = t2456 + t2477;
+        let t2479: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2478;
+        let t2480: S = t2376 + t2479;
+        let t2481: S = t690 * t2474;
         let t2482: S = t269 * t2481;
-        let t2483: S = t1852 + t2482;
-        let t2484: S = -t2477;
-        let t2485: S = if ::mpc_runtime::Scalar::value(t275)
+        let t2483: S = t1851 + t2482;
+        let t2484: S = t276 * t2474;
+        let t2485: S = t269 * t2484;
+        let t2486: S = t1855 + t2485;
+        let t2487: S = -t2480;
+        let t2488: S = if ::mpc_runtime::Scalar::value(t275)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2477
+            t2480
         } else {
-            t2484
+            t2487
         };
-        let t2486: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2485;
-        let t2487: S = t288 * t2477;
-        let t2488: S = t275 * t2486;
-        let t2489: S = t2487 + t2488;
-        let t2490: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2489;
-        let t2491: S = t2490 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2496: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2477;
-        let t2497: S = t2471 + t2496;
-        let t2498: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2491;
-        let t2499: S = t2477 + t2498;
-        let t2500: S = t695 * t2497;
-        let t2501: S = t299 * t2500;
-        let t2502: S = t1882 + t2501;
-        let t2503: S = t302 * t2497;
+        let t2489: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2488;
+        let t2490: S = t288 * t2480;
+        let t2491: S = t275 * t2489;
+        let t2492: S = t2490 + t2491;
+        let t2493: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2492;
+        let t2494: S = t2493 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2499: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2480;
+        let t2500: S = t2474 + t2499;
+        let t2501: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2494;
+        let t2502: S = t2480 + t2501;
+        let t2503: S = t695 * t2500;
         let t2504: S = t299 * t2503;
-        let t2505: S = t1886 + t2504;
-        let t2506: S = -t2499;
-        let t2507: S = if ::mpc_runtime::Scalar::value(t301)
+        let t2505: S = t1885 + t2504;
+        let t2506: S = t302 * t2500;
+        let t2507: S = t299 * t2506;
+        let t2508: S = t1889 + t2507;
+        let t2509: S = -t2502;
+        let t2510: S = if ::mpc_runtime::Scalar::value(t301)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2499
+            t2502
         } else {
-            t2506
+            t2509
         };
-        let t2508: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2507;
-        let t2509: S = t314 * t2499;
-        let t2510: S = t301 * t2508;
-        let t2511: S = t2509 + t2510;
-        let t2512: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2511;
-        let t2513: S = t2512 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2518: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2499;
-        let t2519: S = t2471 + t2518;
-        let t2520: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2513;
-        let t2521: S = t2477 + t2520;
-        let t2522: S = t700 * t2519;
-        let t2523: S = t325 * t2522;
-        let t2524: S = t1916 + t2523;
-        let t2525: S = t328 * t2519;
+        let t2511: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2510;
+        let t2512: S = t314 * t2502;
+        let t2513: S = t301 * t2511;
+        let t2514: S = t2512 + t2513;
+        let t2515: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2514;
+        let t2516: S = t2515 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2521: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2502;
+        let t2522: S = t2474 + t2521;
+        let t2523: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2516;
+        let t2524: S = t2480 + t2523;
+        let t2525: S = t700 * t2522;
         let t2526: S = t325 * t2525;
-        let t2527: S = t1920 + t2526;
-        let t2528: S = -t2521;
-        let t2529: S = if ::mpc_runtime::Scalar::value(t327)
+        let t2527: S = t1919 + t2526;
+        let t2528: S = t328 * t2522;
+        let t2529: S = t325 * t2528;
+        let t2530: S = t1923 + t2529;
+        let t2531: S = -t2524;
+        let t2532: S = if ::mpc_runtime::Scalar::value(t327)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2521
+            t2524
         } else {
-            t2528
+            t2531
         };
-        let t2530: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2529;
-        let t2531: S = t340 * t2521;
-        let t2532: S = t327 * t2530;
-        let t2533: S = t2531 + t2532;
-        let t2534: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2533;
-        let t2535: S = t2534 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2540: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2521;
-        let t2541: S = t2471 + t2540;
-        let t2542: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2535;
-        let t2543: S = t2477 + t2542;
-        let t2544: S = t705 * t2541;
-        let t2545: S = t351 * t2544;
-        let t2546: S = t1950 + t2545;
-        let t2547: S = t354 * t2541;
+        let t2533: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2532;
+        let t2534: S = t340 * t2524;
+        let t2535: S = t327 * t2533;
+        let t2536: S = t2534 + t2535;
+        let t2537: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2536;
+        let t2538: S = t2537 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2543: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2524;
+        let t2544: S = t2474 + t2543;
+        let t2545: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2538;
+        let t2546: S = t2480 + t2545;
+        let t2547: S = t705 * t2544;
         let t2548: S = t351 * t2547;
-        let t2549: S = t1954 + t2548;
-        let t2550: S = -t2543;
-        let t2551: S = if ::mpc_runtime::Scalar::value(t353)
+        let t2549: S = t1953 + t2548;
+        let t2550: S = t354 * t2544;
+        let t2551: S = t351 * t2550;
+        let t2552: S = t1957 + t2551;
+        let t2553: S = -t2546;
+        let t2554: S = if ::mpc_runtime::Scalar::value(t353)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2543
+            t2546
         } else {
-            t2550
+            t2553
         };
-        let t2552: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2551;
-        let t2553: S = t366 * t2543;
-        let t2554: S = t353 * t2552;
-        let t2555: S = t2553 + t2554;
-        let t2556: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2555;
-        let t2557: S = t2556 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2558: S = t2502 + t2524;
-        let t2559: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2558;
-        let t2560: S = t2480 + t2559;
-        let t2561: S = t2546 + t2560;
-        let t2562: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2561;
-        let t2563: S = t2459 + t2562;
-        let t2564: S = t2505 + t2527;
-        let t2565: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2564;
-        let t2566: S = t2483 + t2565;
-        let t2567: S = t2549 + t2566;
-        let t2568: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2567;
-        let t2569: S = t2465 + t2568;
-        let t2570: S = t2499 + t2521;
-        let t2571: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2570;
-        let t2572: S = t2477 + t2571;
-        let t2573: S = t2543 + t2572;
-        let t2574: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2573;
-        let t2575: S = t2471 + t2574;
-        let t2576: S = t2513 + t2535;
-        let t2577: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2576;
-        let t2578: S = t2491 + t2577;
-        let t2579: S = t2557 + t2578;
-        let t2580: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2579;
-        let t2581: S = t2477 + t2580;
-        let t2582: S = t714 * t2575;
-        let t2583: S = t393 * t2582;
-        let t2584: S = t2004 + t2583;
-        let t2585: S = t400 * t2575;
+        let t2555: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2554;
+        let t2556: S = t366 * t2546;
+        let t2557: S = t353 * t2555;
+        let t2558: S = t2556 + t2557;
+        let t2559: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2558;
+        let t2560: S = t2559 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2561: S = t2505 + t2527;
+        let t2562: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2561;
+        let t2563: S = t2483 + t2562;
+        let t2564: S = t2549 + t2563;
+        let t2565: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2564;
+        let t2566: S = t2462 + t2565;
+        let t2567: S = t2508 + t2530;
+        let t2568: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2567;
+        let t2569: S = t2486 + t2568;
+        let t2570: S = t2552 + t2569;
+        let t2571: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2570;
+        let t2572: S = t2468 + t2571;
+        let t2573: S = t2502 + t2524;
+        let t2574: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2573;
+        let t2575: S = t2480 + t2574;
+        let t2576: S = t2546 + t2575;
+        let t2577: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2576;
+        let t2578: S = t2474 + t2577;
+        let t2579: S = t2516 + t2538;
+        let t2580: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2579;
+        let t2581: S = t2494 + t2580;
+        let t2582: S = t2560 + t2581;
+        let t2583: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2582;
+        let t2584: S = t2480 + t2583;
+        let t2585: S = t714 * t2578;
         let t2586: S = t393 * t2585;
-        let t2587: S = t2008 + t2586;
-        let t2588: S = -t2581;
-        let t2589: S = if ::mpc_runtime::Scalar::value(t399)
+        let t2587: S = t2007 + t2586;
+        let t2588: S = t400 * t2578;
+        let t2589: S = t393 * t2588;
+        let t2590: S = t2011 + t2589;
+        let t2591: S = -t2584;
+        let t2592: S = if ::mpc_runtime::Scalar::value(t399)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2581
+            t2584
         } else {
-            t2588
+            t2591
         };
-        let t2590: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2589;
-        let t2591: S = t412 * t2581;
-        let t2592: S = t399 * t2590;
-        let t2593: S = t2591 + t2592;
-        let t2594: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2593;
-        let t2595: S = t2594 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2600: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2581;
-        let t2601: S = t2575 + t2600;
-        let t2602: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2595;
-        let t2603: S = t2581 + t2602;
-        let t2604: S = t719 * t2601;
-        let t2605: S = t423 * t2604;
-        let t2606: S = t2038 + t2605;
-        let t2607: S = t426 * t2601;
+        let t2593: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2592;
+        let t2594: S = t412 * t2584;
+        let t2595: S = t399 * t2593;
+        let t2596: S = t2594 + t2595;
+        let t2597: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2596;
+        let t2598: S = t2597 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2603: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2584;
+        let t2604: S = t2578 + t2603;
+        let t2605: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2598;
+        let t2606: S = t2584 + t2605;
+        let t2607: S = t719 * t2604;
         let t2608: S = t423 * t2607;
-        let t2609: S = t2042 + t2608;
-        let t2610: S = -t2603;
-        let t2611: S = if ::mpc_runtime::Scalar::value(t425)
+        let t2609: S = t2041 + t2608;
+        let t2610: S = t426 * t2604;
+        let t2611: S = t423 * t2610;
+        let t2612: S = t2045 + t2611;
+        let t2613: S = -t2606;
+        let t2614: S = if ::mpc_runtime::Scalar::value(t425)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2603
+            t2606
         } else {
-            t2610
+            t2613
         };
-        let t2612: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2611;
-        let t2613: S = t438 * t2603;
-        let t2614: S = t425 * t2612;
-        let t2615: S = t2613 + t2614;
-        let t2616: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2615;
-        let t2617: S = t2616 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2622: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2603;
-        let t2623: S = t2575 + t2622;
-        let t2624: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2617;
-        let t2625: S = t2581 + t2624;
-        let t2626: S = t724 * t2623;
-        let t2627: S = t449 * t2626;
-        let t2628: S = t2072 + t2627;
-        let t2629: S = t452 * t2623;
+        let t2615: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2614;
+        let t2616: S = t438 * t2606;
+        let t2617: S = t425 * t2615;
+        let t2618: S = t2616 + t2617;
+        let t2619: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2618;
+        let t2620: S = t2619 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2625: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2606;
+        let t2626: S = t2578 + t2625;
+        let t2627: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2620;
+        let t2628: S = t2584 + t2627;
+        let t2629: S = t724 * t2626;
         let t2630: S = t449 * t2629;
-        let t2631: S = t2076 + t2630;
-        let t2632: S = -t2625;
-        let t2633: S = if ::mpc_runtime::Scalar::value(t451)
+        let t2631: S = t2075 + t2630;
+        let t2632: S = t452 * t2626;
+        let t2633: S = t449 * t2632;
+        let t2634: S = t2079 + t2633;
+        let t2635: S = -t2628;
+        let t2636: S = if ::mpc_runtime::Scalar::value(t451)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2625
+            t2628
         } else {
-            t2632
+            t2635
         };
-        let t2634: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2633;
-        let t2635: S = t464 * t2625;
-        let t2636: S = t451 * t2634;
-        let t2637: S = t2635 + t2636;
-        let t2638: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2637;
-        let t2639: S = t2638 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2644: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2625;
-        let t2645: S = t2575 + t2644;
-        let t2646: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2639;
-        let t2647: S = t2581 + t2646;
-        let t2648: S = t729 * t2645;
-        let t2649: S = t475 * t2648;
-        let t2650: S = t2106 + t2649;
-        let t2651: S = t478 * t2645;
+        let t2637: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2636;
+        let t2638: S = t464 * t2628;
+        let t2639: S = t451 * t2637;
+        let t2640: S = t2638 + t2639;
+        let t2641: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2640;
+        let t2642: S = t2641 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2647: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2628;
+        let t2648: S = t2578 + t2647;
+        let t2649: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2642;
+        let t2650: S = t2584 + t2649;
+        let t2651: S = t729 * t2648;
         let t2652: S = t475 * t2651;
-        let t2653: S = t2110 + t2652;
-        let t2654: S = -t2647;
-        let t2655: S = if ::mpc_runtime::Scalar::value(t477)
+        let t2653: S = t2109 + t2652;
+        let t2654: S = t478 * t2648;
+        let t2655: S = t475 * t2654;
+        let t2656: S = t2113 + t2655;
+        let t2657: S = -t2650;
+        let t2658: S = if ::mpc_runtime::Scalar::value(t477)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2647
+            t2650
         } else {
-            t2654
+            t2657
         };
-        let t2656: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2655;
-        let t2657: S = t490 * t2647;
-        let t2658: S = t477 * t2656;
-        let t2659: S = t2657 + t2658;
-        let t2660: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2659;
-        let t2661: S = t2660 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2662: S = t2606 + t2628;
-        let t2663: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2662;
-        let t2664: S = t2584 + t2663;
-        let t2665: S = t2650 + t2664;
-        let t2666: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2665;
-        let t2667: S = t2563 + t2666;
-        let t2668: S = t2609 + t2631;
-        let t2669: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2668;
-        let t2670: S = t2587 + t2669;
-        let t2671: S = t2653 + t2670;
-        let t2672: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2671;
-        let t2673: S = t2569 + t2672;
-        let t2674: S = t2603 + t2625;
-        let t2675: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2674;
-        let t2676: S = t2581 + t2675;
-        let t2677: S = t2647 + t2676;
-        let t2678: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2677;
-        let t2679: S = t2575 + t2678;
-        let t2680: S = t2617 + t2639;
-        let t2681: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2680;
-        let t2682: S = t2595 + t2681;
-        let t2683: S = t2661 + t2682;
-        let t2684: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2683;
-        let t2685: S = t2581 + t2684;
-        let t2686: S = t738 * t2679;
-        let t2687: S = t517 * t2686;
-        let t2688: S = t2160 + t2687;
-        let t2689: S = t524 * t2679;
+        let t2659: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2658;
+        let t2660: S = t490 * t2650;
+        let t2661: S = t477 * t2659;
+        let t2662: S = t2660 + t2661;
+        let t2663: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2662;
+        let t2664: S = t2663 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2665: S = t2609 + t2631;
+        let t2666: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2665;
+        let t2667: S = t2587 + t2666;
+        let t2668: S = t2653 + t2667;
+        let t2669: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2668;
+        let t2670: S = t2566 + t2669;
+        let t2671: S = t2612 + t2634;
+        let t2672: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2671;
+        let t2673: S = t2590 + t2672;
+        let t2674: S = t2656 + t2673;
+        let t2675: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2674;
+        let t2676: S = t2572 + t2675;
+        let t2677: S = t2606 + t2628;
+        let t2678: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2677;
+        let t2679: S = t2584 + t2678;
+        let t2680: S = t2650 + t2679;
+        let t2681: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2680;
+        let t2682: S = t2578 + t2681;
+        let t2683: S = t2620 + t2642;
+        let t2684: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2683;
+        let t2685: S = t2598 + t2684;
+        let t2686: S = t2664 + t2685;
+        let t2687: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2686;
+        let t2688: S = t2584 + t2687;
+        let t2689: S = t738 * t2682;
         let t2690: S = t517 * t2689;
-        let t2691: S = t2164 + t2690;
-        let t2692: S = -t2685;
-        let t2693: S = if ::mpc_runtime::Scalar::value(t523)
+        let t2691: S = t2163 + t2690;
+        let t2692: S = t524 * t2682;
+        let t2693: S = t517 * t2692;
+        let t2694: S = t2167 + t2693;
+        let t2695: S = -t2688;
+        let t2696: S = if ::mpc_runtime::Scalar::value(t523)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2685
+            t2688
         } else {
-            t2692
+            t2695
         };
-        let t2694: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2693;
-        let t2695: S = t536 * t2685;
-        let t2696: S = t523 * t2694;
-        let t2697: S = t2695 + t2696;
-        let t2698: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2697;
-        let t2699: S = t2698 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2704: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2685;
-        let t2705: S = t2679 + t2704;
-        let t2706: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2699;
-        let t2707: S = t2685 + t2706;
-        let t2708: S = t743 * t2705;
-        let t2709: S = t547 * t2708;
-        let t2710: S = t2194 + t2709;
-        let t2711: S = t550 * t2705;
+        let t2697: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2696;
+        let t2698: S = t536 * t2688;
+        let t2699: S = t523 * t2697;
+        let t2700: S = t2698 + t2699;
+        let t2701: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2700;
+        let t2702: S = t2701 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2707: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2688;
+        let t2708: S = t2682 + t2707;
+        let t2709: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2702;
+        let t2710: S = t2688 + t2709;
+        let t2711: S = t743 * t2708;
         let t2712: S = t547 * t2711;
-        let t2713: S = t2198 + t2712;
-        let t2714: S = -t2707;
-        let t2715: S = if ::mpc_runtime::Scalar::value(t549)
+        let t2713: S = t2197 + t2712;
+        let t2714: S = t550 * t2708;
+        let t2715: S = t547 * t2714;
+        let t2716: S = t2201 + t2715;
+        let t2717: S = -t2710;
+        let t2718: S = if ::mpc_runtime::Scalar::value(t549)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2707
+            t2710
         } else {
-            t2714
+            t2717
         };
-        let t2716: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2715;
-        let t2717: S = t562 * t2707;
-        let t2718: S = t549 * t2716;
-        let t2719: S = t2717 + t2718;
-        let t2720: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2719;
-        let t2721: S = t2720 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2726: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2707;
-        let t2727: S = t2679 + t2726;
-        let t2728: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2721;
-        let t2729: S = t2685 + t2728;
-        let t2730: S = t748 * t2727;
-        let t2731: S = t573 * t2730;
-        let t2732: S = t2228 + t2731;
-        let t2733: S = t576 * t2727;
+        let t2719: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2718;
+        let t2720: S = t562 * t2710;
+        let t2721: S = t549 * t2719;
+        let t2722: S = t2720 + t2721;
+        let t2723: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2722;
+        let t2724: S = t2723 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2729: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2710;
+        let t2730: S = t2682 + t2729;
+        let t2731: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2724;
+        let t2732: S = t2688 + t2731;
+        let t2733: S = t748 * t2730;
         let t2734: S = t573 * t2733;
-        let t2735: S = t2232 + t2734;
-        let t2736: S = -t2729;
-        let t2737: S = if ::mpc_runtime::Scalar::value(t575)
+        let t2735: S = t2231 + t2734;
+        let t2736: S = t576 * t2730;
+        let t2737: S = t573 * t2736;
+        let t2738: S = t2235 + t2737;
+        let t2739: S = -t2732;
+        let t2740: S = if ::mpc_runtime::Scalar::value(t575)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2729
+            t2732
         } else {
-            t2736
+            t2739
         };
-        let t2738: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2737;
-        let t2739: S = t588 * t2729;
-        let t2740: S = t575 * t2738;
-        let t2741: S = t2739 + t2740;
-        let t2742: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2741;
-        let t2743: S = t2742 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2748: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2729;
-        let t2749: S = t2679 + t2748;
-        let t2750: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2743;
-        let t2751: S = t2685 + t2750;
-        let t2752: S = t753 * t2749;
-        let t2753: S = t599 * t2752;
-        let t2754: S = t2262 + t2753;
-        let t2755: S = t602 * t2749;
+        let t2741: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2740;
+        let t2742: S = t588 * t2732;
+        let t2743: S = t575 * t2741;
+        let t2744: S = t2742 + t2743;
+        let t2745: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2744;
+        let t2746: S = t2745 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2751: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2732;
+        let t2752: S = t2682 + t2751;
+        let t2753: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2746;
+        let t2754: S = t2688 + t2753;
+        let t2755: S = t753 * t2752;
         let t2756: S = t599 * t2755;
-        let t2757: S = t2266 + t2756;
-        let t2758: S = -t2751;
-        let t2759: S = if ::mpc_runtime::Scalar::value(t601)
+        let t2757: S = t2265 + t2756;
+        let t2758: S = t602 * t2752;
+        let t2759: S = t599 * t2758;
+        let t2760: S = t2269 + t2759;
+        let t2761: S = -t2754;
+        let t2762: S = if ::mpc_runtime::Scalar::value(t601)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2751
+            t2754
         } else {
-            t2758
+            t2761
         };
-        let t2760: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2759;
-        let t2761: S = t614 * t2751;
-        let t2762: S = t601 * t2760;
-        let t2763: S = t2761 + t2762;
-        let t2764: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2763;
-        let t2765: S = t2764 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2766: S = t2710 + t2732;
-        let t2767: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2766;
-        let t2768: S = t2688 + t2767;
-        let t2769: S = t2754 + t2768;
-        let t2770: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2769;
-        let t2771: S = t2667 + t2770;
-        let t2772: S = t2713 + t2735;
-        let t2773: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2772;
-        let t2774: S = t2691 + t2773;
-        let t2775: S = t2757 + t2774;
-        let t2776: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2775;
-        let t2777: S = t2673 + t2776;
-        let t2778: S = t2707 + t2729;
-        let t2779: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2778;
-        let t2780: S = t2685 + t2779;
-        let t2781: S = t2751 + t2780;
-        let t2782: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2781;
-        let t2783: S = t2679 + t2782;
-        let t2784: S = t2721 + t2743;
-        let t2785: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2784;
-        let t2786: S = t2699 + t2785;
-        let t2787: S = t2765 + t2786;
-        let t2788: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2787;
-        let t2789: S = t2685 + t2788;
+        let t2763: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2762;
+        let t2764: S = t614 * t2754;
+        let t2765: S = t601 * t2763;
+        let t2766: S = t2764 + t2765;
+        let t2767: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2766;
+        let t2768: S = t2767 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2769: S = t2713 + t2735;
+        let t2770: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2769;
+        let t2771: S = t2691 + t2770;
+        let t2772: S = t2757 + t2771;
+        let t2773: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2772;
+        let t2774: S = t2670 + t2773;
+        let t2775: S = t2716 + t2738;
+        let t2776: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2775;
+        let t2777: S = t2694 + t2776;
+        let t2778: S = t2760 + t2777;
+        let t2779: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2778;
+        let t2780: S = t2676 + t2779;
+        let t2781: S = t2710 + t2732;
+        let t2782: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2781;
+        let t2783: S = t2688 + t2782;
+        let t2784: S = t2754 + t2783;
+        let t2785: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2784;
+        let t2786: S = t2682 + t2785;
+        let t2787: S = t2724 + t2746;
+        let t2788: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2787;
+        let t2789: S = t2702 + t2788;
+        let t2790: S = t2768 + t2789;
+        let t2791: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2790;
+        let t2792: S = t2688 + t2791;
         (
             [t623, t629, t635, t641, t647],
             [
@@ -11185,26 +11189,26 @@ impl AsrTrackerUnrolled {
                 t1581,
                 t1130,
                 t1587,
-                t2290,
-                t2290,
-                t2771,
-                t2771,
-                t2296,
-                t2296,
-                t2777,
-                t2777,
-                t2302,
-                t2302,
-                t2783,
-                t2783,
-                t2308,
-                t2308,
-                t2308,
-                t2308,
-                t2314,
-                t2314,
-                t2789,
-                t2789,
+                t2293,
+                t2293,
+                t2774,
+                t2774,
+                t2299,
+                t2299,
+                t2780,
+                t2780,
+                t2305,
+                t2305,
+                t2786,
+                t2786,
+                t2311,
+                t2311,
+                t2311,
+                t2311,
+                t2317,
+                t2317,
+                t2792,
+                t2792,
             ],
         )
     }

@@ -2698,1463 +2698,1465 @@ impl AsrTrackerRti {
         let t1691: S = t1689 + t1690;
         let t1692: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1691;
         let t1693: S = t1692 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1697: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1685;
-        let t1698: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1693;
-        let t1699: S = t701
+        let t1698: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1685;
+        let t1699: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1693;
+        let t1700: S = t701
             * <S as ::mpc_runtime::Scalar>::constant(-0.0011904761904761908);
-        let t1700: S = t84 * t1697;
-        let t1701: S = t81 * t1699;
-        let t1702: S = t1700 + t1701;
-        let t1703: S = t84
+        let t1701: S = t84 * t1698;
+        let t1702: S = t81 * t1700;
+        let t1703: S = t1701 + t1702;
+        let t1704: S = t84
             * <S as ::mpc_runtime::Scalar>::constant(-0.0011904761904761908);
-        let t1704: S = t87 * t1697;
-        let t1705: S = t81 * t1703;
-        let t1706: S = t1704 + t1705;
-        let t1707: S = -t1697;
-        let t1708: S = if ::mpc_runtime::Scalar::value(t81)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1697
-        } else {
-            t1707
-        };
-        let t1709: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1708;
-        let t1710: S = t92 * t1697;
-        let t1711: S = t81 * t1709;
-        let t1712: S = t1710 + t1711;
-        let t1713: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1712;
-        let t1714: S = t1713 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1715: S = -t1698;
-        let t1716: S = if ::mpc_runtime::Scalar::value(t83)
+        let t1705: S = t87 * t1698;
+        let t1706: S = t81 * t1704;
+        let t1707: S = t1705 + t1706;
+        let t1708: S = -t1698;
+        let t1709: S = if ::mpc_runtime::Scalar::value(t81)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
             t1698
         } else {
-            t1715
+            t1708
         };
-        let t1717: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1716;
-        let t1718: S = t98 * t1698;
-        let t1719: S = t83 * t1717;
-        let t1720: S = t1718 + t1719;
-        let t1721: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1720;
-        let t1722: S = t1721 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1725: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1698;
-        let t1726: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1714;
-        let t1727: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1722;
-        let t1728: S = t705 * t1725;
-        let t1729: S = t113 * t1726;
-        let t1730: S = t110 * t1728;
-        let t1731: S = t1729 + t1730;
-        let t1732: S = t113 * t1725;
-        let t1733: S = t116 * t1726;
-        let t1734: S = t110 * t1732;
-        let t1735: S = t1733 + t1734;
-        let t1736: S = -t1726;
-        let t1737: S = if ::mpc_runtime::Scalar::value(t110)
+        let t1710: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1709;
+        let t1711: S = t92 * t1698;
+        let t1712: S = t81 * t1710;
+        let t1713: S = t1711 + t1712;
+        let t1714: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1713;
+        let t1715: S = t1714 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1716: S = -t1699;
+        let t1717: S = if ::mpc_runtime::Scalar::value(t83)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1726
+            t1699
         } else {
-            t1736
+            t1716
         };
-        let t1738: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1737;
-        let t1739: S = t121 * t1726;
-        let t1740: S = t110 * t1738;
-        let t1741: S = t1739 + t1740;
-        let t1742: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1741;
-        let t1743: S = t1742 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1744: S = -t1727;
-        let t1745: S = if ::mpc_runtime::Scalar::value(t112)
+        let t1718: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1717;
+        let t1719: S = t98 * t1699;
+        let t1720: S = t83 * t1718;
+        let t1721: S = t1719 + t1720;
+        let t1722: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1721;
+        let t1723: S = t1722 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1727: S = t1693 * <S as ::mpc_runtime::Scalar>::constant(0.00005);
+        let t1728: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1715;
+        let t1729: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1723;
+        let t1730: S = t705 * t1727;
+        let t1731: S = t113 * t1728;
+        let t1732: S = t110 * t1730;
+        let t1733: S = t1731 + t1732;
+        let t1734: S = t113 * t1727;
+        let t1735: S = t116 * t1728;
+        let t1736: S = t110 * t1734;
+        let t1737: S = t1735 + t1736;
+        let t1738: S = -t1728;
+        let t1739: S = if ::mpc_runtime::Scalar::value(t110)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1727
+            t1728
         } else {
-            t1744
+            t1738
         };
-        let t1746: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1745;
-        let t1747: S = t127 * t1727;
-        let t1748: S = t112 * t1746;
-        let t1749: S = t1747 + t1748;
-        let t1750: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1749;
-        let t1751: S = t1750 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1752: S = t1676 + t1702;
-        let t1753: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1752;
-        let t1754: S = t1731 + t1753;
-        let t1755: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1754;
-        let t1756: S = t1677 + t1706;
-        let t1757: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1756;
-        let t1758: S = t1735 + t1757;
-        let t1759: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1758;
-        let t1760: S = <S as ::mpc_runtime::Scalar>::constant(-0.23809523809523814)
-            + t1698;
-        let t1761: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1760;
-        let t1762: S = t1727 + t1761;
-        let t1763: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1762;
-        let t1764: S = t1685 + t1714;
-        let t1765: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1764;
-        let t1766: S = <S as ::mpc_runtime::Scalar>::constant(2.3741690408357075)
-            + t1765;
-        let t1767: S = t1743 + t1766;
-        let t1768: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1767;
-        let t1769: S = t1693 + t1722;
-        let t1770: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1769;
-        let t1771: S = <S as ::mpc_runtime::Scalar>::constant(-47.61904761904763)
-            + t1770;
-        let t1772: S = t1751 + t1771;
-        let t1773: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1772;
-        let t1774: S = t717 * t1763;
-        let t1775: S = t163 * t1768;
-        let t1776: S = t156 * t1774;
-        let t1777: S = t1775 + t1776;
-        let t1778: S = t163 * t1763;
-        let t1779: S = t166 * t1768;
-        let t1780: S = t156 * t1778;
-        let t1781: S = t1779 + t1780;
-        let t1782: S = -t1768;
-        let t1783: S = if ::mpc_runtime::Scalar::value(t156)
+        let t1740: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1739;
+        let t1741: S = t121 * t1728;
+        let t1742: S = t110 * t1740;
+        let t1743: S = t1741 + t1742;
+        let t1744: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1743;
+        let t1745: S = t1744 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1746: S = -t1729;
+        let t1747: S = if ::mpc_runtime::Scalar::value(t112)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1768
+            t1729
         } else {
-            t1782
+            t1746
         };
-        let t1784: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1783;
-        let t1785: S = t171 * t1768;
-        let t1786: S = t156 * t1784;
-        let t1787: S = t1785 + t1786;
-        let t1788: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1787;
-        let t1789: S = t1788 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1790: S = -t1773;
-        let t1791: S = if ::mpc_runtime::Scalar::value(t162)
+        let t1748: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1747;
+        let t1749: S = t127 * t1729;
+        let t1750: S = t112 * t1748;
+        let t1751: S = t1749 + t1750;
+        let t1752: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1751;
+        let t1753: S = t1752 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1754: S = t1676 + t1703;
+        let t1755: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1754;
+        let t1756: S = t1733 + t1755;
+        let t1757: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1756;
+        let t1758: S = t1677 + t1707;
+        let t1759: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1758;
+        let t1760: S = t1737 + t1759;
+        let t1761: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1760;
+        let t1762: S = <S as ::mpc_runtime::Scalar>::constant(-0.23809523809523814)
+            + t1699;
+        let t1763: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1762;
+        let t1764: S = t1729 + t1763;
+        let t1765: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1764;
+        let t1766: S = t1685 + t1715;
+        let t1767: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1766;
+        let t1768: S = <S as ::mpc_runtime::Scalar>::constant(2.3741690408357075)
+            + t1767;
+        let t1769: S = t1745 + t1768;
+        let t1770: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1769;
+        let t1771: S = t1693 + t1723;
+        let t1772: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1771;
+        let t1773: S = <S as ::mpc_runtime::Scalar>::constant(-47.61904761904763)
+            + t1772;
+        let t1774: S = t1753 + t1773;
+        let t1775: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1774;
+        let t1776: S = t717 * t1765;
+        let t1777: S = t163 * t1770;
+        let t1778: S = t156 * t1776;
+        let t1779: S = t1777 + t1778;
+        let t1780: S = t163 * t1765;
+        let t1781: S = t166 * t1770;
+        let t1782: S = t156 * t1780;
+        let t1783: S = t1781 + t1782;
+        let t1784: S = -t1770;
+        let t1785: S = if ::mpc_runtime::Scalar::value(t156)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1773
+            t1770
         } else {
-            t1790
+            t1784
         };
-        let t1792: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1791;
-        let t1793: S = t177 * t1773;
-        let t1794: S = t162 * t1792;
-        let t1795: S = t1793 + t1794;
-        let t1796: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1795;
-        let t1797: S = t1796 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1802: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1773;
-        let t1803: S = t1763 + t1802;
-        let t1804: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1789;
-        let t1805: S = t1768 + t1804;
-        let t1806: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1797;
-        let t1807: S = t1773 + t1806;
-        let t1808: S = t723 * t1803;
-        let t1809: S = t191 * t1805;
-        let t1810: S = t188 * t1808;
-        let t1811: S = t1809 + t1810;
-        let t1812: S = t191 * t1803;
-        let t1813: S = t194 * t1805;
-        let t1814: S = t188 * t1812;
-        let t1815: S = t1813 + t1814;
-        let t1816: S = -t1805;
-        let t1817: S = if ::mpc_runtime::Scalar::value(t188)
+        let t1786: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1785;
+        let t1787: S = t171 * t1770;
+        let t1788: S = t156 * t1786;
+        let t1789: S = t1787 + t1788;
+        let t1790: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1789;
+        let t1791: S = t1790 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1792: S = -t1775;
+        let t1793: S = if ::mpc_runtime::Scalar::value(t162)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1805
+            t1775
         } else {
-            t1816
+            t1792
         };
-        let t1818: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1817;
-        let t1819: S = t199 * t1805;
-        let t1820: S = t188 * t1818;
-        let t1821: S = t1819 + t1820;
-        let t1822: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1821;
-        let t1823: S = t1822 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1824: S = -t1807;
-        let t1825: S = if ::mpc_runtime::Scalar::value(t190)
+        let t1794: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1793;
+        let t1795: S = t177 * t1775;
+        let t1796: S = t162 * t1794;
+        let t1797: S = t1795 + t1796;
+        let t1798: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1797;
+        let t1799: S = t1798 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1805: S = t1774
+            * <S as ::mpc_runtime::Scalar>::constant(0.000008333333333333334);
+        let t1806: S = t1765 + t1805;
+        let t1807: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1791;
+        let t1808: S = t1770 + t1807;
+        let t1809: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1799;
+        let t1810: S = t1775 + t1809;
+        let t1811: S = t723 * t1806;
+        let t1812: S = t191 * t1808;
+        let t1813: S = t188 * t1811;
+        let t1814: S = t1812 + t1813;
+        let t1815: S = t191 * t1806;
+        let t1816: S = t194 * t1808;
+        let t1817: S = t188 * t1815;
+        let t1818: S = t1816 + t1817;
+        let t1819: S = -t1808;
+        let t1820: S = if ::mpc_runtime::Scalar::value(t188)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1807
+            t1808
         } else {
-            t1824
+            t1819
         };
-        let t1826: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1825;
-        let t1827: S = t205 * t1807;
-        let t1828: S = t190 * t1826;
-        let t1829: S = t1827 + t1828;
-        let t1830: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1829;
-        let t1831: S = t1830 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1836: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1807;
-        let t1837: S = t1763 + t1836;
-        let t1838: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1823;
-        let t1839: S = t1768 + t1838;
-        let t1840: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1831;
-        let t1841: S = t1773 + t1840;
-        let t1842: S = t729 * t1837;
-        let t1843: S = t219 * t1839;
-        let t1844: S = t216 * t1842;
-        let t1845: S = t1843 + t1844;
-        let t1846: S = t219 * t1837;
-        let t1847: S = t222 * t1839;
-        let t1848: S = t216 * t1846;
-        let t1849: S = t1847 + t1848;
-        let t1850: S = -t1839;
-        let t1851: S = if ::mpc_runtime::Scalar::value(t216)
+        let t1821: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1820;
+        let t1822: S = t199 * t1808;
+        let t1823: S = t188 * t1821;
+        let t1824: S = t1822 + t1823;
+        let t1825: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1824;
+        let t1826: S = t1825 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1827: S = -t1810;
+        let t1828: S = if ::mpc_runtime::Scalar::value(t190)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1839
+            t1810
         } else {
-            t1850
+            t1827
         };
-        let t1852: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1851;
-        let t1853: S = t227 * t1839;
-        let t1854: S = t216 * t1852;
-        let t1855: S = t1853 + t1854;
-        let t1856: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1855;
-        let t1857: S = t1856 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1858: S = -t1841;
-        let t1859: S = if ::mpc_runtime::Scalar::value(t218)
+        let t1829: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1828;
+        let t1830: S = t205 * t1810;
+        let t1831: S = t190 * t1829;
+        let t1832: S = t1830 + t1831;
+        let t1833: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1832;
+        let t1834: S = t1833 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1839: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1810;
+        let t1840: S = t1765 + t1839;
+        let t1841: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1826;
+        let t1842: S = t1770 + t1841;
+        let t1843: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1834;
+        let t1844: S = t1775 + t1843;
+        let t1845: S = t729 * t1840;
+        let t1846: S = t219 * t1842;
+        let t1847: S = t216 * t1845;
+        let t1848: S = t1846 + t1847;
+        let t1849: S = t219 * t1840;
+        let t1850: S = t222 * t1842;
+        let t1851: S = t216 * t1849;
+        let t1852: S = t1850 + t1851;
+        let t1853: S = -t1842;
+        let t1854: S = if ::mpc_runtime::Scalar::value(t216)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1841
+            t1842
         } else {
-            t1858
+            t1853
         };
-        let t1860: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1859;
-        let t1861: S = t233 * t1841;
-        let t1862: S = t218 * t1860;
-        let t1863: S = t1861 + t1862;
-        let t1864: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1863;
-        let t1865: S = t1864 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1870: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1841;
-        let t1871: S = t1763 + t1870;
-        let t1872: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1857;
-        let t1873: S = t1768 + t1872;
-        let t1874: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1865;
-        let t1875: S = t1773 + t1874;
-        let t1876: S = t735 * t1871;
-        let t1877: S = t247 * t1873;
-        let t1878: S = t244 * t1876;
-        let t1879: S = t1877 + t1878;
-        let t1880: S = t247 * t1871;
-        let t1881: S = t250 * t1873;
-        let t1882: S = t244 * t1880;
-        let t1883: S = t1881 + t1882;
-        let t1884: S = -t1873;
-        let t1885: S = if ::mpc_runtime::Scalar::value(t244)
+        let t1855: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1854;
+        let t1856: S = t227 * t1842;
+        let t1857: S = t216 * t1855;
+        let t1858: S = t1856 + t1857;
+        let t1859: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1858;
+        let t1860: S = t1859 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1861: S = -t1844;
+        let t1862: S = if ::mpc_runtime::Scalar::value(t218)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1873
+            t1844
         } else {
-            t1884
+            t1861
         };
-        let t1886: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1885;
-        let t1887: S = t255 * t1873;
-        let t1888: S = t244 * t1886;
-        let t1889: S = t1887 + t1888;
-        let t1890: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1889;
-        let t1891: S = t1890 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1892: S = -t1875;
-        let t1893: S = if ::mpc_runtime::Scalar::value(t246)
+        let t1863: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1862;
+        let t1864: S = t233 * t1844;
+        let t1865: S = t218 * t1863;
+        let t1866: S = t1864 + t1865;
+        let t1867: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1866;
+        let t1868: S = t1867 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1873: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1844;
+        let t1874: S = t1765 + t1873;
+        let t1875: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1860;
+        let t1876: S = t1770 + t1875;
+        let t1877: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1868;
+        let t1878: S = t1775 + t1877;
+        let t1879: S = t735 * t1874;
+        let t1880: S = t247 * t1876;
+        let t1881: S = t244 * t1879;
+        let t1882: S = t1880 + t1881;
+        let t1883: S = t247 * t1874;
+        let t1884: S = t250 * t1876;
+        let t1885: S = t244 * t1883;
+        let t1886: S = t1884 + t1885;
+        let t1887: S = -t1876;
+        let t1888: S = if ::mpc_runtime::Scalar::value(t244)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1875
+            t1876
         } else {
-            t1892
+            t1887
         };
-        let t1894: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1893;
-        let t1895: S = t261 * t1875;
-        let t1896: S = t246 * t1894;
-        let t1897: S = t1895 + t1896;
-        let t1898: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1897;
-        let t1899: S = t1898 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1900: S = t1811 + t1845;
-        let t1901: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1900;
-        let t1902: S = t1777 + t1901;
-        let t1903: S = t1879 + t1902;
-        let t1904: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1903;
-        let t1905: S = t1755 + t1904;
-        let t1906: S = t1815 + t1849;
-        let t1907: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1906;
-        let t1908: S = t1781 + t1907;
-        let t1909: S = t1883 + t1908;
-        let t1910: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1909;
-        let t1911: S = t1759 + t1910;
-        let t1912: S = t1807 + t1841;
-        let t1913: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1912;
-        let t1914: S = t1773 + t1913;
-        let t1915: S = t1875 + t1914;
-        let t1916: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1915;
-        let t1917: S = t1763 + t1916;
-        let t1918: S = t1823 + t1857;
-        let t1919: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1918;
-        let t1920: S = t1789 + t1919;
-        let t1921: S = t1891 + t1920;
-        let t1922: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1921;
-        let t1923: S = t1768 + t1922;
-        let t1924: S = t1831 + t1865;
-        let t1925: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1924;
-        let t1926: S = t1797 + t1925;
-        let t1927: S = t1899 + t1926;
-        let t1928: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1927;
-        let t1929: S = t1773 + t1928;
-        let t1930: S = t749 * t1917;
-        let t1931: S = t295 * t1923;
-        let t1932: S = t288 * t1930;
-        let t1933: S = t1931 + t1932;
-        let t1934: S = t295 * t1917;
-        let t1935: S = t298 * t1923;
-        let t1936: S = t288 * t1934;
-        let t1937: S = t1935 + t1936;
-        let t1938: S = -t1923;
-        let t1939: S = if ::mpc_runtime::Scalar::value(t288)
+        let t1889: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1888;
+        let t1890: S = t255 * t1876;
+        let t1891: S = t244 * t1889;
+        let t1892: S = t1890 + t1891;
+        let t1893: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1892;
+        let t1894: S = t1893 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1895: S = -t1878;
+        let t1896: S = if ::mpc_runtime::Scalar::value(t246)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1923
+            t1878
         } else {
-            t1938
+            t1895
         };
-        let t1940: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1939;
-        let t1941: S = t303 * t1923;
-        let t1942: S = t288 * t1940;
-        let t1943: S = t1941 + t1942;
-        let t1944: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1943;
-        let t1945: S = t1944 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1946: S = -t1929;
-        let t1947: S = if ::mpc_runtime::Scalar::value(t294)
+        let t1897: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1896;
+        let t1898: S = t261 * t1878;
+        let t1899: S = t246 * t1897;
+        let t1900: S = t1898 + t1899;
+        let t1901: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1900;
+        let t1902: S = t1901 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1903: S = t1814 + t1848;
+        let t1904: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1903;
+        let t1905: S = t1779 + t1904;
+        let t1906: S = t1882 + t1905;
+        let t1907: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1906;
+        let t1908: S = t1757 + t1907;
+        let t1909: S = t1818 + t1852;
+        let t1910: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1909;
+        let t1911: S = t1783 + t1910;
+        let t1912: S = t1886 + t1911;
+        let t1913: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1912;
+        let t1914: S = t1761 + t1913;
+        let t1915: S = t1810 + t1844;
+        let t1916: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1915;
+        let t1917: S = t1775 + t1916;
+        let t1918: S = t1878 + t1917;
+        let t1919: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1918;
+        let t1920: S = t1765 + t1919;
+        let t1921: S = t1826 + t1860;
+        let t1922: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1921;
+        let t1923: S = t1791 + t1922;
+        let t1924: S = t1894 + t1923;
+        let t1925: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1924;
+        let t1926: S = t1770 + t1925;
+        let t1927: S = t1834 + t1868;
+        let t1928: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1927;
+        let t1929: S = t1799 + t1928;
+        let t1930: S = t1902 + t1929;
+        let t1931: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t1930;
+        let t1932: S = t1775 + t1931;
+        let t1933: S = t749 * t1920;
+        let t1934: S = t295 * t1926;
+        let t1935: S = t288 * t1933;
+        let t1936: S = t1934 + t1935;
+        let t1937: S = t295 * t1920;
+        let t1938: S = t298 * t1926;
+        let t1939: S = t288 * t1937;
+        let t1940: S = t1938 + t1939;
+        let t1941: S = -t1926;
+        let t1942: S = if ::mpc_runtime::Scalar::value(t288)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1929
+            t1926
         } else {
-            t1946
+            t1941
         };
-        let t1948: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1947;
-        let t1949: S = t309 * t1929;
-        let t1950: S = t294 * t1948;
-        let t1951: S = t1949 + t1950;
-        let t1952: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1951;
-        let t1953: S = t1952 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1958: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1929;
-        let t1959: S = t1917 + t1958;
-        let t1960: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1945;
-        let t1961: S = t1923 + t1960;
-        let t1962: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1953;
-        let t1963: S = t1929 + t1962;
-        let t1964: S = t755 * t1959;
-        let t1965: S = t323 * t1961;
-        let t1966: S = t320 * t1964;
-        let t1967: S = t1965 + t1966;
-        let t1968: S = t323 * t1959;
-        let t1969: S = t326 * t1961;
-        let t1970: S = t320 * t1968;
-        let t1971: S = t1969 + t1970;
-        let t1972: S = -t1961;
-        let t1973: S = if ::mpc_runtime::Scalar::value(t320)
+        let t1943: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1942;
+        let t1944: S = t303 * t1926;
+        let t1945: S = t288 * t1943;
+        let t1946: S = t1944 + t1945;
+        let t1947: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1946;
+        let t1948: S = t1947 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1949: S = -t1932;
+        let t1950: S = if ::mpc_runtime::Scalar::value(t294)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1961
+            t1932
         } else {
-            t1972
+            t1949
         };
-        let t1974: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1973;
-        let t1975: S = t331 * t1961;
-        let t1976: S = t320 * t1974;
-        let t1977: S = t1975 + t1976;
-        let t1978: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1977;
-        let t1979: S = t1978 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1980: S = -t1963;
-        let t1981: S = if ::mpc_runtime::Scalar::value(t322)
+        let t1951: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1950;
+        let t1952: S = t309 * t1932;
+        let t1953: S = t294 * t1951;
+        let t1954: S = t1952 + t1953;
+        let t1955: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1954;
+        let t1956: S = t1955 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1961: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1932;
+        let t1962: S = t1920 + t1961;
+        let t1963: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1948;
+        let t1964: S = t1926 + t1963;
+        let t1965: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1956;
+        let t1966: S = t1932 + t1965;
+        let t1967: S = t755 * t1962;
+        let t1968: S = t323 * t1964;
+        let t1969: S = t320 * t1967;
+        let t1970: S = t1968 + t1969;
+        let t1971: S = t323 * t1962;
+        let t1972: S = t326 * t1964;
+        let t1973: S = t320 * t1971;
+        let t1974: S = t1972 + t1973;
+        let t1975: S = -t1964;
+        let t1976: S = if ::mpc_runtime::Scalar::value(t320)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1963
+            t1964
         } else {
-            t1980
+            t1975
         };
-        let t1982: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1981;
-        let t1983: S = t337 * t1963;
-        let t1984: S = t322 * t1982;
-        let t1985: S = t1983 + t1984;
-        let t1986: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1985;
-        let t1987: S = t1986 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1992: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1963;
-        let t1993: S = t1917 + t1992;
-        let t1994: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1979;
-        let t1995: S = t1923 + t1994;
-        let t1996: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1987;
-        let t1997: S = t1929 + t1996;
-        let t1998: S = t761 * t1993;
-        let t1999: S = t351 * t1995;
-        let t2000: S = t348 * t1998;
-        let t2001: S = t1999 + t2000;
-        let t2002: S = t351 * t1993;
-        let t2003: S = t354 * t1995;
-        let t2004: S = t348 * t2002;
-        let t2005: S = t2003 + t2004;
-        let t2006: S = -t1995;
-        let t2007: S = if ::mpc_runtime::Scalar::value(t348)
+        let t1977: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1976;
+        let t1978: S = t331 * t1964;
+        let t1979: S = t320 * t1977;
+        let t1980: S = t1978 + t1979;
+        let t1981: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1980;
+        let t1982: S = t1981 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t1983: S = -t1966;
+        let t1984: S = if ::mpc_runtime::Scalar::value(t322)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1995
+            t1966
         } else {
-            t2006
+            t1983
         };
-        let t2008: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2007;
-        let t2009: S = t359 * t1995;
-        let t2010: S = t348 * t2008;
-        let t2011: S = t2009 + t2010;
-        let t2012: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2011;
-        let t2013: S = t2012 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2014: S = -t1997;
-        let t2015: S = if ::mpc_runtime::Scalar::value(t350)
+        let t1985: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1984;
+        let t1986: S = t337 * t1966;
+        let t1987: S = t322 * t1985;
+        let t1988: S = t1986 + t1987;
+        let t1989: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1988;
+        let t1990: S = t1989 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t1995: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1966;
+        let t1996: S = t1920 + t1995;
+        let t1997: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1982;
+        let t1998: S = t1926 + t1997;
+        let t1999: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1990;
+        let t2000: S = t1932 + t1999;
+        let t2001: S = t761 * t1996;
+        let t2002: S = t351 * t1998;
+        let t2003: S = t348 * t2001;
+        let t2004: S = t2002 + t2003;
+        let t2005: S = t351 * t1996;
+        let t2006: S = t354 * t1998;
+        let t2007: S = t348 * t2005;
+        let t2008: S = t2006 + t2007;
+        let t2009: S = -t1998;
+        let t2010: S = if ::mpc_runtime::Scalar::value(t348)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t1997
+            t1998
         } else {
-            t2014
+            t2009
         };
-        let t2016: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2015;
-        let t2017: S = t365 * t1997;
-        let t2018: S = t350 * t2016;
-        let t2019: S = t2017 + t2018;
-        let t2020: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2019;
-        let t2021: S = t2020 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2026: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1997;
-        let t2027: S = t1917 + t2026;
-        let t2028: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2013;
-        let t2029: S = t1923 + t2028;
-        let t2030: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2021;
-        let t2031: S = t1929 + t2030;
-        let t2032: S = t767 * t2027;
-        let t2033: S = t379 * t2029;
-        let t2034: S = t376 * t2032;
-        let t2035: S = t2033 + t2034;
-        let t2036: S = t379 * t2027;
-        let t2037: S = t382 * t2029;
-        let t2038: S = t376 * t2036;
-        let t2039: S = t2037 + t2038;
-        let t2040: S = -t2029;
-        let t2041: S = if ::mpc_runtime::Scalar::value(t376)
+        let t2011: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2010;
+        let t2012: S = t359 * t1998;
+        let t2013: S = t348 * t2011;
+        let t2014: S = t2012 + t2013;
+        let t2015: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2014;
+        let t2016: S = t2015 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2017: S = -t2000;
+        let t2018: S = if ::mpc_runtime::Scalar::value(t350)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2029
+            t2000
         } else {
-            t2040
+            t2017
         };
-        let t2042: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2041;
-        let t2043: S = t387 * t2029;
-        let t2044: S = t376 * t2042;
-        let t2045: S = t2043 + t2044;
-        let t2046: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2045;
-        let t2047: S = t2046 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2048: S = -t2031;
-        let t2049: S = if ::mpc_runtime::Scalar::value(t378)
+        let t2019: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2018;
+        let t2020: S = t365 * t2000;
+        let t2021: S = t350 * t2019;
+        let t2022: S = t2020 + t2021;
+        let t2023: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2022;
+        let t2024: S = t2023 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2029: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2000;
+        let t2030: S = t1920 + t2029;
+        let t2031: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2016;
+        let t2032: S = t1926 + t2031;
+        let t2033: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2024;
+        let t2034: S = t1932 + t2033;
+        let t2035: S = t767 * t2030;
+        let t2036: S = t379 * t2032;
+        let t2037: S = t376 * t2035;
+        let t2038: S = t2036 + t2037;
+        let t2039: S = t379 * t2030;
+        let t2040: S = t382 * t2032;
+        let t2041: S = t376 * t2039;
+        let t2042: S = t2040 + t2041;
+        let t2043: S = -t2032;
+        let t2044: S = if ::mpc_runtime::Scalar::value(t376)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2031
+            t2032
         } else {
-            t2048
+            t2043
         };
-        let t2050: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2049;
-        let t2051: S = t393 * t2031;
-        let t2052: S = t378 * t2050;
-        let t2053: S = t2051 + t2052;
-        let t2054: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2053;
-        let t2055: S = t2054 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2056: S = t1967 + t2001;
-        let t2057: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2056;
-        let t2058: S = t1933 + t2057;
-        let t2059: S = t2035 + t2058;
-        let t2060: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2059;
-        let t2061: S = t1905 + t2060;
-        let t2062: S = t1971 + t2005;
-        let t2063: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2062;
-        let t2064: S = t1937 + t2063;
-        let t2065: S = t2039 + t2064;
-        let t2066: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2065;
-        let t2067: S = t1911 + t2066;
-        let t2068: S = t1963 + t1997;
-        let t2069: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2068;
-        let t2070: S = t1929 + t2069;
-        let t2071: S = t2031 + t2070;
-        let t2072: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2071;
-        let t2073: S = t1917 + t2072;
-        let t2074: S = t1979 + t2013;
-        let t2075: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2074;
-        let t2076: S = t1945 + t2075;
-        let t2077: S = t2047 + t2076;
-        let t2078: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2077;
-        let t2079: S = t1923 + t2078;
-        let t2080: S = t1987 + t2021;
-        let t2081: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2080;
-        let t2082: S = t1953 + t2081;
-        let t2083: S = t2055 + t2082;
-        let t2084: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2083;
-        let t2085: S = t1929 + t2084;
-        let t2086: S = t781 * t2073;
-        let t2087: S = t427 * t2079;
-        let t2088: S = t420 * t2086;
-        let t2089: S = t2087 + t2088;
-        let t2090: S = t427 * t2073;
-        let t2091: S = t430 * t2079;
-        let t2092: S = t420 * t2090;
-        let t2093: S = t2091 + t2092;
-        let t2094: S = -t2079;
-        let t2095: S = if ::mpc_runtime::Scalar::value(t420)
+        let t2045: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2044;
+        let t2046: S = t387 * t2032;
+        let t2047: S = t376 * t2045;
+        let t2048: S = t2046 + t2047;
+        let t2049: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2048;
+        let t2050: S = t2049 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2051: S = -t2034;
+        let t2052: S = if ::mpc_runtime::Scalar::value(t378)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2079
+            t2034
         } else {
-            t2094
+            t2051
         };
-        let t2096: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2095;
-        let t2097: S = t435 * t2079;
-        let t2098: S = t420 * t2096;
-        let t2099: S = t2097 + t2098;
-        let t2100: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2099;
-        let t2101: S = t2100 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2102: S = -t2085;
-        let t2103: S = if ::mpc_runtime::Scalar::value(t426)
+        let t2053: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2052;
+        let t2054: S = t393 * t2034;
+        let t2055: S = t378 * t2053;
+        let t2056: S = t2054 + t2055;
+        let t2057: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2056;
+        let t2058: S = t2057 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2059: S = t1970 + t2004;
+        let t2060: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2059;
+        let t2061: S = t1936 + t2060;
+        let t2062: S = t2038 + t2061;
+        let t2063: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2062;
+        let t2064: S = t1908 + t2063;
+        let t2065: S = t1974 + t2008;
+        let t2066: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2065;
+        let t2067: S = t1940 + t2066;
+        let t2068: S = t2042 + t2067;
+        let t2069: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2068;
+        let t2070: S = t1914 + t2069;
+        let t2071: S = t1966 + t2000;
+        let t2072: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2071;
+        let t2073: S = t1932 + t2072;
+        let t2074: S = t2034 + t2073;
+        let t2075: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2074;
+        let t2076: S = t1920 + t2075;
+        let t2077: S = t1982 + t2016;
+        let t2078: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2077;
+        let t2079: S = t1948 + t2078;
+        let t2080: S = t2050 + t2079;
+        let t2081: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2080;
+        let t2082: S = t1926 + t2081;
+        let t2083: S = t1990 + t2024;
+        let t2084: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2083;
+        let t2085: S = t1956 + t2084;
+        let t2086: S = t2058 + t2085;
+        let t2087: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2086;
+        let t2088: S = t1932 + t2087;
+        let t2089: S = t781 * t2076;
+        let t2090: S = t427 * t2082;
+        let t2091: S = t420 * t2089;
+        let t2092: S = t2090 + t2091;
+        let t2093: S = t427 * t2076;
+        let t2094: S = t430 * t2082;
+        let t2095: S = t420 * t2093;
+        let t2096: S = t2094 + t2095;
+        let t2097: S = -t2082;
+        let t2098: S = if ::mpc_runtime::Scalar::value(t420)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2085
+            t2082
         } else {
-            t2102
+            t2097
         };
-        let t2104: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2103;
-        let t2105: S = t441 * t2085;
-        let t2106: S = t426 * t2104;
-        let t2107: S = t2105 + t2106;
-        let t2108: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2107;
-        let t2109: S = t2108 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2114: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2085;
-        let t2115: S = t2073 + t2114;
-        let t2116: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2101;
-        let t2117: S = t2079 + t2116;
-        let t2118: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2109;
-        let t2119: S = t2085 + t2118;
-        let t2120: S = t787 * t2115;
-        let t2121: S = t455 * t2117;
-        let t2122: S = t452 * t2120;
-        let t2123: S = t2121 + t2122;
-        let t2124: S = t455 * t2115;
-        let t2125: S = t458 * t2117;
-        let t2126: S = t452 * t2124;
-        let t2127: S = t2125 + t2126;
-        let t2128: S = -t2117;
-        let t2129: S = if ::mpc_runtime::Scalar::value(t452)
+        let t2099: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2098;
+        let t2100: S = t435 * t2082;
+        let t2101: S = t420 * t2099;
+        let t2102: S = t2100 + t2101;
+        let t2103: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2102;
+        let t2104: S = t2103 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2105: S = -t2088;
+        let t2106: S = if ::mpc_runtime::Scalar::value(t426)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2117
+            t2088
         } else {
-            t2128
+            t2105
         };
-        let t2130: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2129;
-        let t2131: S = t463 * t2117;
-        let t2132: S = t452 * t2130;
-        let t2133: S = t2131 + t2132;
-        let t2134: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2133;
-        let t2135: S = t2134 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2136: S = -t2119;
-        let t2137: S = if ::mpc_runtime::Scalar::value(t454)
+        let t2107: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2106;
+        let t2108: S = t441 * t2088;
+        let t2109: S = t426 * t2107;
+        let t2110: S = t2108 + t2109;
+        let t2111: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2110;
+        let t2112: S = t2111 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2117: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2088;
+        let t2118: S = t2076 + t2117;
+        let t2119: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2104;
+        let t2120: S = t2082 + t2119;
+        let t2121: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2112;
+        let t2122: S = t2088 + t2121;
+        let t2123: S = t787 * t2118;
+        let t2124: S = t455 * t2120;
+        let t2125: S = t452 * t2123;
+        let t2126: S = t2124 + t2125;
+        let t2127: S = t455 * t2118;
+        let t2128: S = t458 * t2120;
+        let t2129: S = t452 * t2127;
+        let t2130: S = t2128 + t2129;
+        let t2131: S = -t2120;
+        let t2132: S = if ::mpc_runtime::Scalar::value(t452)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2119
+            t2120
         } else {
-            t2136
+            t2131
         };
-        let t2138: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2137;
-        let t2139: S = t469 * t2119;
-        let t2140: S = t454 * t2138;
-        let t2141: S = t2139 + t2140;
-        let t2142: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2141;
-        let t2143: S = t2142 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2148: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2119;
-        let t2149: S = t2073 + t2148;
-        let t2150: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2135;
-        let t2151: S = t2079 + t2150;
-        let t2152: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2143;
-        let t2153: S = t2085 + t2152;
-        let t2154: S = t793 * t2149;
-        let t2155: S = t483 * t2151;
-        let t2156: S = t480 * t2154;
-        let t2157: S = t2155 + t2156;
-        let t2158: S = t483 * t2149;
-        let t2159: S = t486 * t2151;
-        let t2160: S = t480 * t2158;
-        let t2161: S = t2159 + t2160;
-        let t2162: S = -t2151;
-        let t2163: S = if ::mpc_runtime::Scalar::value(t480)
+        let t2133: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2132;
+        let t2134: S = t463 * t2120;
+        let t2135: S = t452 * t2133;
+        let t2136: S = t2134 + t2135;
+        let t2137: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2136;
+        let t2138: S = t2137 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2139: S = -t2122;
+        let t2140: S = if ::mpc_runtime::Scalar::value(t454)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2151
+            t2122
         } else {
-            t2162
+            t2139
         };
-        let t2164: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2163;
-        let t2165: S = t491 * t2151;
-        let t2166: S = t480 * t2164;
-        let t2167: S = t2165 + t2166;
-        let t2168: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2167;
-        let t2169: S = t2168 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2170: S = -t2153;
-        let t2171: S = if ::mpc_runtime::Scalar::value(t482)
+        let t2141: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2140;
+        let t2142: S = t469 * t2122;
+        let t2143: S = t454 * t2141;
+        let t2144: S = t2142 + t2143;
+        let t2145: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2144;
+        let t2146: S = t2145 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2151: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2122;
+        let t2152: S = t2076 + t2151;
+        let t2153: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2138;
+        let t2154: S = t2082 + t2153;
+        let t2155: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2146;
+        let t2156: S = t2088 + t2155;
+        let t2157: S = t793 * t2152;
+        let t2158: S = t483 * t2154;
+        let t2159: S = t480 * t2157;
+        let t2160: S = t2158 + t2159;
+        let t2161: S = t483 * t2152;
+        let t2162: S = t486 * t2154;
+        let t2163: S = t480 * t2161;
+        let t2164: S = t2162 + t2163;
+        let t2165: S = -t2154;
+        let t2166: S = if ::mpc_runtime::Scalar::value(t480)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2153
+            t2154
         } else {
-            t2170
+            t2165
         };
-        let t2172: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2171;
-        let t2173: S = t497 * t2153;
-        let t2174: S = t482 * t2172;
-        let t2175: S = t2173 + t2174;
-        let t2176: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2175;
-        let t2177: S = t2176 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2182: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2153;
-        let t2183: S = t2073 + t2182;
-        let t2184: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2169;
-        let t2185: S = t2079 + t2184;
-        let t2186: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2177;
-        let t2187: S = t2085 + t2186;
-        let t2188: S = t799 * t2183;
-        let t2189: S = t511 * t2185;
-        let t2190: S = t508 * t2188;
-        let t2191: S = t2189 + t2190;
-        let t2192: S = t511 * t2183;
-        let t2193: S = t514 * t2185;
-        let t2194: S = t508 * t2192;
-        let t2195: S = t2193 + t2194;
-        let t2196: S = -t2185;
-        let t2197: S = if ::mpc_runtime::Scalar::value(t508)
+        let t2167: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2166;
+        let t2168: S = t491 * t2154;
+        let t2169: S = t480 * t2167;
+        let t2170: S = t2168 + t2169;
+        let t2171: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2170;
+        let t2172: S = t2171 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2173: S = -t2156;
+        let t2174: S = if ::mpc_runtime::Scalar::value(t482)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2185
+            t2156
         } else {
-            t2196
+            t2173
         };
-        let t2198: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2197;
-        let t2199: S = t519 * t2185;
-        let t2200: S = t508 * t2198;
-        let t2201: S = t2199 + t2200;
-        let t2202: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2201;
-        let t2203: S = t2202 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2204: S = -t2187;
-        let t2205: S = if ::mpc_runtime::Scalar::value(t510)
+        let t2175: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2174;
+        let t2176: S = t497 * t2156;
+        let t2177: S = t482 * t2175;
+        let t2178: S = t2176 + t2177;
+        let t2179: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2178;
+        let t2180: S = t2179 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2185: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2156;
+        let t2186: S = t2076 + t2185;
+        let t2187: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2172;
+        let t2188: S = t2082 + t2187;
+        let t2189: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2180;
+        let t2190: S = t2088 + t2189;
+        let t2191: S = t799 * t2186;
+        let t2192: S = t511 * t2188;
+        let t2193: S = t508 * t2191;
+        let t2194: S = t2192 + t2193;
+        let t2195: S = t511 * t2186;
+        let t2196: S = t514 * t2188;
+        let t2197: S = t508 * t2195;
+        let t2198: S = t2196 + t2197;
+        let t2199: S = -t2188;
+        let t2200: S = if ::mpc_runtime::Scalar::value(t508)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2187
+            t2188
         } else {
-            t2204
+            t2199
         };
-        let t2206: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2205;
-        let t2207: S = t525 * t2187;
-        let t2208: S = t510 * t2206;
-        let t2209: S = t2207 + t2208;
-        let t2210: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2209;
-        let t2211: S = t2210 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2212: S = t2123 + t2157;
-        let t2213: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2212;
-        let t2214: S = t2089 + t2213;
-        let t2215: S = t2191 + t2214;
-        let t2216: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2215;
-        let t2217: S = t2061 + t2216;
-        let t2218: S = t2127 + t2161;
-        let t2219: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2218;
-        let t2220: S = t2093 + t2219;
-        let t2221: S = t2195 + t2220;
-        let t2222: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2221;
-        let t2223: S = t2067 + t2222;
-        let t2224: S = t2119 + t2153;
-        let t2225: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2224;
-        let t2226: S = t2085 + t2225;
-        let t2227: S = t2187 + t2226;
-        let t2228: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2227;
-        let t2229: S = t2073 + t2228;
-        let t2230: S = t2135 + t2169;
-        let t2231: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2230;
-        let t2232: S = t2101 + t2231;
-        let t2233: S = t2203 + t2232;
-        let t2234: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2233;
-        let t2235: S = t2079 + t2234;
-        let t2236: S = t2143 + t2177;
-        let t2237: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2236;
-        let t2238: S = t2109 + t2237;
-        let t2239: S = t2211 + t2238;
-        let t2240: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2239;
-        let t2241: S = t2085 + t2240;
-        let t2242: S = t813 * t2229;
-        let t2243: S = t559 * t2235;
-        let t2244: S = t552 * t2242;
-        let t2245: S = t2243 + t2244;
-        let t2246: S = t559 * t2229;
-        let t2247: S = t562 * t2235;
-        let t2248: S = t552 * t2246;
-        let t2249: S = t2247 + t2248;
-        let t2250: S = -t2235;
-        let t2251: S = if ::mpc_runtime::Scalar::value(t552)
+        let t2201: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2200;
+        let t2202: S = t519 * t2188;
+        let t2203: S = t508 * t2201;
+        let t2204: S = t2202 + t2203;
+        let t2205: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2204;
+        let t2206: S = t2205 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2207: S = -t2190;
+        let t2208: S = if ::mpc_runtime::Scalar::value(t510)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2235
+            t2190
         } else {
-            t2250
+            t2207
         };
-        let t2252: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2251;
-        let t2253: S = t567 * t2235;
-        let t2254: S = t552 * t2252;
-        let t2255: S = t2253 + t2254;
-        let t2256: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2255;
-        let t2257: S = t2256 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2258: S = -t2241;
-        let t2259: S = if ::mpc_runtime::Scalar::value(t558)
+        let t2209: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2208;
+        let t2210: S = t525 * t2190;
+        let t2211: S = t510 * t2209;
+        let t2212: S = t2210 + t2211;
+        let t2213: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2212;
+        let t2214: S = t2213 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2215: S = t2126 + t2160;
+        let t2216: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2215;
+        let t2217: S = t2092 + t2216;
+        let t2218: S = t2194 + t2217;
+        let t2219: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2218;
+        let t2220: S = t2064 + t2219;
+        let t2221: S = t2130 + t2164;
+        let t2222: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2221;
+        let t2223: S = t2096 + t2222;
+        let t2224: S = t2198 + t2223;
+        let t2225: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2224;
+        let t2226: S = t2070 + t2225;
+        let t2227: S = t2122 + t2156;
+        let t2228: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2227;
+        let t2229: S = t2088 + t2228;
+        let t2230: S = t2190 + t2229;
+        let t2231: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2230;
+        let t2232: S = t2076 + t2231;
+        let t2233: S = t2138 + t2172;
+        let t2234: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2233;
+        let t2235: S = t2104 + t2234;
+        let t2236: S = t2206 + t2235;
+        let t2237: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2236;
+        let t2238: S = t2082 + t2237;
+        let t2239: S = t2146 + t2180;
+        let t2240: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2239;
+        let t2241: S = t2112 + t2240;
+        let t2242: S = t2214 + t2241;
+        let t2243: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2242;
+        let t2244: S = t2088 + t2243;
+        let t2245: S = t813 * t2232;
+        let t2246: S = t559 * t2238;
+        let t2247: S = t552 * t2245;
+        let t2248: S = t2246 + t2247;
+        let t2249: S = t559 * t2232;
+        let t2250: S = t562 * t2238;
+        let t2251: S = t552 * t2249;
+        let t2252: S = t2250 + t2251;
+        let t2253: S = -t2238;
+        let t2254: S = if ::mpc_runtime::Scalar::value(t552)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2241
+            t2238
         } else {
-            t2258
+            t2253
         };
-        let t2260: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2259;
-        let t2261: S = t573 * t2241;
-        let t2262: S = t558 * t2260;
-        let t2263: S = t2261 + t2262;
-        let t2264: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2263;
-        let t2265: S = t2264 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2270: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2241;
-        let t2271: S = t2229 + t2270;
-        let t2272: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2257;
-        let t2273: S = t2235 + t2272;
-        let t2274: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2265;
-        let t2275: S = t2241 + t2274;
-        let t2276: S = t819 * t2271;
-        let t2277: S = t587 * t2273;
-        let t2278: S = t584 * t2276;
-        let t2279: S = t2277 + t2278;
-        let t2280: S = t587 * t2271;
-        let t2281: S = t590 * t2273;
-        let t2282: S = t584 * t2280;
-        let t2283: S = t2281 + t2282;
-        let t2284: S = -t2273;
-        let t2285: S = if ::mpc_runtime::Scalar::value(t584)
+        let t2255: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2254;
+        let t2256: S = t567 * t2238;
+        let t2257: S = t552 * t2255;
+        let t2258: S = t2256 + t2257;
+        let t2259: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2258;
+        let t2260: S = t2259 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2261: S = -t2244;
+        let t2262: S = if ::mpc_runtime::Scalar::value(t558)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2273
+            t2244
         } else {
-            t2284
+            t2261
         };
-        let t2286: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2285;
-        let t2287: S = t595 * t2273;
-        let t2288: S = t584 * t2286;
-        let t2289: S = t2287 + t2288;
-        let t2290: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2289;
-        let t2291: S = t2290 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2292: S = -t2275;
-        let t2293: S = if ::mpc_runtime::Scalar::value(t586)
+        let t2263: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2262;
+        let t2264: S = t573 * t2244;
+        let t2265: S = t558 * t2263;
+        let t2266: S = t2264 + t2265;
+        let t2267: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2266;
+        let t2268: S = t2267 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2273: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2244;
+        let t2274: S = t2232 + t2273;
+        let t2275: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2260;
+        let t2276: S = t2238 + t2275;
+        let t2277: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2268;
+        let t2278: S = t2244 + t2277;
+        let t2279: S = t819 * t2274;
+        let t2280: S = t587 * t2276;
+        let t2281: S = t584 * t2279;
+        let t2282: S = t2280 + t2281;
+        let t2283: S = t587 * t2274;
+        let t2284: S = t590 * t2276;
+        let t2285: S = t584 * t2283;
+        let t2286: S = t2284 + t2285;
+        let t2287: S = -t2276;
+        let t2288: S = if ::mpc_runtime::Scalar::value(t584)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2275
+            t2276
         } else {
-            t2292
+            t2287
         };
-        let t2294: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2293;
-        let t2295: S = t601 * t2275;
-        let t2296: S = t586 * t2294;
-        let t2297: S = t2295 + t2296;
-        let t2298: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2297;
-        let t2299: S = t2298 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2304: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2275;
-        let t2305: S = t2229 + t2304;
-        let t2306: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2291;
-        let t2307: S = t2235 + t2306;
-        let t2308: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2299;
-        let t2309: S = t2241 + t2308;
-        let t2310: S = t825 * t2305;
-        let t2311: S = t615 * t2307;
-        let t2312: S = t612 * t2310;
-        let t2313: S = t2311 + t2312;
-        let t2314: S = t615 * t2305;
-        let t2315: S = t618 * t2307;
-        let t2316: S = t612 * t2314;
-        let t2317: S = t2315 + t2316;
-        let t2318: S = -t2307;
-        let t2319: S = if ::mpc_runtime::Scalar::value(t612)
+        let t2289: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2288;
+        let t2290: S = t595 * t2276;
+        let t2291: S = t584 * t2289;
+        let t2292: S = t2290 + t2291;
+        let t2293: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2292;
+        let t2294: S = t2293 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2295: S = -t2278;
+        let t2296: S = if ::mpc_runtime::Scalar::value(t586)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2307
+            t2278
         } else {
-            t2318
+            t2295
         };
-        let t2320: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2319;
-        let t2321: S = t623 * t2307;
-        let t2322: S = t612 * t2320;
-        let t2323: S = t2321 + t2322;
-        let t2324: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2323;
-        let t2325: S = t2324 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2326: S = -t2309;
-        let t2327: S = if ::mpc_runtime::Scalar::value(t614)
+        let t2297: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2296;
+        let t2298: S = t601 * t2278;
+        let t2299: S = t586 * t2297;
+        let t2300: S = t2298 + t2299;
+        let t2301: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2300;
+        let t2302: S = t2301 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2307: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2278;
+        let t2308: S = t2232 + t2307;
+        let t2309: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2294;
+        let t2310: S = t2238 + t2309;
+        let t2311: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2302;
+        let t2312: S = t2244 + t2311;
+        let t2313: S = t825 * t2308;
+        let t2314: S = t615 * t2310;
+        let t2315: S = t612 * t2313;
+        let t2316: S = t2314 + t2315;
+        let t2317: S = t615 * t2308;
+        let t2318: S = t618 * t2310;
+        let t2319: S = t612 * t2317;
+        let t2320: S = t2318 + t2319;
+        let t2321: S = -t2310;
+        let t2322: S = if ::mpc_runtime::Scalar::value(t612)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2309
+            t2310
         } else {
-            t2326
+            t2321
         };
-        let t2328: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2327;
-        let t2329: S = t629 * t2309;
-        let t2330: S = t614 * t2328;
-        let t2331: S = t2329 + t2330;
-        let t2332: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2331;
-        let t2333: S = t2332 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2338: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2309;
-        let t2339: S = t2229 + t2338;
-        let t2340: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2325;
-        let t2341: S = t2235 + t2340;
-        let t2342: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2333;
-        let t2343: S = t2241 + t2342;
-        let t2344: S = t831 * t2339;
-        let t2345: S = t643 * t2341;
-        let t2346: S = t640 * t2344;
-        let t2347: S = t2345 + t2346;
-        let t2348: S = t643 * t2339;
-        let t2349: S = t646 * t2341;
-        let t2350: S = t640 * t2348;
-        let t2351: S = t2349 + t2350;
-        let t2352: S = -t2341;
-        let t2353: S = if ::mpc_runtime::Scalar::value(t640)
+        let t2323: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2322;
+        let t2324: S = t623 * t2310;
+        let t2325: S = t612 * t2323;
+        let t2326: S = t2324 + t2325;
+        let t2327: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2326;
+        let t2328: S = t2327 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2329: S = -t2312;
+        let t2330: S = if ::mpc_runtime::Scalar::value(t614)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2341
+            t2312
         } else {
-            t2352
+            t2329
         };
-        let t2354: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2353;
-        let t2355: S = t651 * t2341;
-        let t2356: S = t640 * t2354;
-        let t2357: S = t2355 + t2356;
-        let t2358: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2357;
-        let t2359: S = t2358 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2360: S = -t2343;
-        let t2361: S = if ::mpc_runtime::Scalar::value(t642)
+        let t2331: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2330;
+        let t2332: S = t629 * t2312;
+        let t2333: S = t614 * t2331;
+        let t2334: S = t2332 + t2333;
+        let t2335: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2334;
+        let t2336: S = t2335 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2341: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2312;
+        let t2342: S = t2232 + t2341;
+        let t2343: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2328;
+        let t2344: S = t2238 + t2343;
+        let t2345: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2336;
+        let t2346: S = t2244 + t2345;
+        let t2347: S = t831 * t2342;
+        let t2348: S = t643 * t2344;
+        let t2349: S = t640 * t2347;
+        let t2350: S = t2348 + t2349;
+        let t2351: S = t643 * t2342;
+        let t2352: S = t646 * t2344;
+        let t2353: S = t640 * t2351;
+        let t2354: S = t2352 + t2353;
+        let t2355: S = -t2344;
+        let t2356: S = if ::mpc_runtime::Scalar::value(t640)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2343
+            t2344
         } else {
-            t2360
+            t2355
         };
-        let t2362: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2361;
-        let t2363: S = t657 * t2343;
-        let t2364: S = t642 * t2362;
-        let t2365: S = t2363 + t2364;
-        let t2366: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2365;
-        let t2367: S = t2366 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2368: S = t2279 + t2313;
-        let t2369: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2368;
-        let t2370: S = t2245 + t2369;
-        let t2371: S = t2347 + t2370;
-        let t2372: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2371;
-        let t2373: S = t2217 + t2372;
-        let t2374: S = t2283 + t2317;
-        let t2375: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2374;
-        let t2376: S = t2249 + t2375;
-        let t2377: S = t2351 + t2376;
-        let t2378: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2377;
-        let t2379: S = t2223 + t2378;
-        let t2380: S = t2275 + t2309;
-        let t2381: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2380;
-        let t2382: S = t2241 + t2381;
-        let t2383: S = t2343 + t2382;
-        let t2384: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2383;
-        let t2385: S = t2229 + t2384;
-        let t2386: S = t2291 + t2325;
-        let t2387: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2386;
-        let t2388: S = t2257 + t2387;
-        let t2389: S = t2359 + t2388;
-        let t2390: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2389;
-        let t2391: S = t2235 + t2390;
-        let t2392: S = t2299 + t2333;
-        let t2393: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2392;
-        let t2394: S = t2265 + t2393;
-        let t2395: S = t2367 + t2394;
-        let t2396: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2395;
-        let t2397: S = t2241 + t2396;
-        let t2399: S = if ::mpc_runtime::Scalar::value(t55)
+        let t2357: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2356;
+        let t2358: S = t651 * t2344;
+        let t2359: S = t640 * t2357;
+        let t2360: S = t2358 + t2359;
+        let t2361: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2360;
+        let t2362: S = t2361 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
+        let t2363: S = -t2346;
+        let t2364: S = if ::mpc_runtime::Scalar::value(t642)
+            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
+        {
+            t2346
+        } else {
+            t2363
+        };
+        let t2365: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2364;
+        let t2366: S = t657 * t2346;
+        let t2367: S = t642 * t2365;
+        let t2368: S = t2366 + t2367;
+        let t2369: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2368;
+        let t2370: S = t2369 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2371: S = t2282 + t2316;
+        let t2372: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2371;
+        let t2373: S = t2248 + t2372;
+        let t2374: S = t2350 + t2373;
+        let t2375: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2374;
+        let t2376: S = t2220 + t2375;
+        let t2377: S = t2286 + t2320;
+        let t2378: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2377;
+        let t2379: S = t2252 + t2378;
+        let t2380: S = t2354 + t2379;
+        let t2381: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2380;
+        let t2382: S = t2226 + t2381;
+        let t2383: S = t2278 + t2312;
+        let t2384: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2383;
+        let t2385: S = t2244 + t2384;
+        let t2386: S = t2346 + t2385;
+        let t2387: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2386;
+        let t2388: S = t2232 + t2387;
+        let t2389: S = t2294 + t2328;
+        let t2390: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2389;
+        let t2391: S = t2260 + t2390;
+        let t2392: S = t2362 + t2391;
+        let t2393: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2392;
+        let t2394: S = t2238 + t2393;
+        let t2395: S = t2302 + t2336;
+        let t2396: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2395;
+        let t2397: S = t2268 + t2396;
+        let t2398: S = t2370 + t2397;
+        let t2399: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2398;
+        let t2400: S = t2244 + t2399;
+        let t2402: S = if ::mpc_runtime::Scalar::value(t55)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
             <S as ::mpc_runtime::Scalar>::constant(0.23809523809523814)
         } else {
             <S as ::mpc_runtime::Scalar>::constant(-0.23809523809523814)
         };
-        let t2400: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2399;
-        let t2401: S = t70 * <S as ::mpc_runtime::Scalar>::constant(0.23809523809523814);
-        let t2402: S = t55 * t2400;
-        let t2403: S = t2401 + t2402;
-        let t2404: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2403;
-        let t2405: S = t2404 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2407: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2405;
-        let t2408: S = t701
-            * <S as ::mpc_runtime::Scalar>::constant(0.0011904761904761908);
-        let t2409: S = t81 * t2408;
-        let t2410: S = t1700 + t2409;
-        let t2411: S = t84
+        let t2403: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2402;
+        let t2404: S = t70 * <S as ::mpc_runtime::Scalar>::constant(0.23809523809523814);
+        let t2405: S = t55 * t2403;
+        let t2406: S = t2404 + t2405;
+        let t2407: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2406;
+        let t2408: S = t2407 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2410: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2408;
+        let t2411: S = t701
             * <S as ::mpc_runtime::Scalar>::constant(0.0011904761904761908);
         let t2412: S = t81 * t2411;
-        let t2413: S = t1704 + t2412;
-        let t2414: S = -t2407;
-        let t2415: S = if ::mpc_runtime::Scalar::value(t83)
+        let t2413: S = t1701 + t2412;
+        let t2414: S = t84
+            * <S as ::mpc_runtime::Scalar>::constant(0.0011904761904761908);
+        let t2415: S = t81 * t2414;
+        let t2416: S = t1705 + t2415;
+        let t2417: S = -t2410;
+        let t2418: S = if ::mpc_runtime::Scalar::value(t83)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2407
+            t2410
         } else {
-            t2414
+            t2417
         };
-        let t2416: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2415;
-        let t2417: S = t98 * t2407;
-        let t2418: S = t83 * t2416;
-        let t2419: S = t2417 + t2418;
-        let t2420: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2419;
-        let t2421: S = t2420 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2424: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2407;
-        let t2425: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2421;
-        let t2426: S = t705 * t2424;
-        let t2427: S = t110 * t2426;
-        let t2428: S = t1729 + t2427;
-        let t2429: S = t113 * t2424;
+        let t2419: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2418;
+        let t2420: S = t98 * t2410;
+        let t2421: S = t83 * t2419;
+        let t2422: S = t2420 + t2421;
+        let t2423: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2422;
+        let t2424: S = t2423 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2427: S = <S as ::mpc_runtime::Scalar>::constant(0.00005) * t2408;
+        let t2428: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2424;
+        let t2429: S = t705 * t2427;
         let t2430: S = t110 * t2429;
-        let t2431: S = t1733 + t2430;
-        let t2432: S = -t2425;
-        let t2433: S = if ::mpc_runtime::Scalar::value(t112)
+        let t2431: S = t1731 + t2430;
+        let t2432: S = t113 * t2427;
+        let t2433: S = t110 * t2432;
+        let t2434: S = t1735 + t2433;
+        let t2435: S = -t2428;
+        let t2436: S = if ::mpc_runtime::Scalar::value(t112)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2425
+            t2428
         } else {
-            t2432
+            t2435
         };
-        let t2434: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2433;
-        let t2435: S = t127 * t2425;
-        let t2436: S = t112 * t2434;
-        let t2437: S = t2435 + t2436;
-        let t2438: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2437;
-        let t2439: S = t2438 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2440: S = t1676 + t2410;
-        let t2441: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2440;
-        let t2442: S = t2428 + t2441;
-        let t2443: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2442;
-        let t2444: S = t1677 + t2413;
-        let t2445: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2444;
-        let t2446: S = t2431 + t2445;
-        let t2447: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2446;
-        let t2448: S = <S as ::mpc_runtime::Scalar>::constant(0.23809523809523814)
-            + t2407;
-        let t2449: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2448;
-        let t2450: S = t2425 + t2449;
-        let t2451: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2450;
-        let t2452: S = t2405 + t2421;
-        let t2453: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2452;
-        let t2454: S = <S as ::mpc_runtime::Scalar>::constant(47.61904761904763) + t2453;
-        let t2455: S = t2439 + t2454;
-        let t2456: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2455;
-        let t2457: S = t717 * t2451;
-        let t2458: S = t156 * t2457;
-        let t2459: S = t1775 + t2458;
-        let t2460: S = t163 * t2451;
+        let t2437: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2436;
+        let t2438: S = t127 * t2428;
+        let t2439: S = t112 * t2437;
+        let t2440: S = t2438 + t2439;
+        let t2441: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2440;
+        let t2442: S = t2441 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2443: S = t1676 + t2413;
+        let t2444: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2443;
+        let t2445: S = t2431 + t2444;
+        let t2446: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2445;
+        let t2447: S = t1677 + t2416;
+        let t2448: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2447;
+        let t2449: S = t2434 + t2448;
+        let t2450: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2449;
+        let t2451: S = <S as ::mpc_runtime::Scalar>::constant(0.23809523809523814)
+            + t2410;
+        let t2452: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2451;
+        let t2453: S = t2428 + t2452;
+        let t2454: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2453;
+        let t2455: S = t2408 + t2424;
+        let t2456: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2455;
+        let t2457: S = <S as ::mpc_runtime::Scalar>::constant(47.61904761904763) + t2456;
+        let t2458: S = t2442 + t2457;
+        let t2459: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2458;
+        let t2460: S = t717 * t2454;
         let t2461: S = t156 * t2460;
-        let t2462: S = t1779 + t2461;
-        let t2463: S = -t2456;
-        let t2464: S = if ::mpc_runtime::Scalar::value(t162)
+        let t2462: S = t1777 + t2461;
+        let t2463: S = t163 * t2454;
+        let t2464: S = t156 * t2463;
+        let t2465: S = t1781 + t2464;
+        let t2466: S = -t2459;
+        let t2467: S = if ::mpc_runtime::Scalar::value(t162)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2456
+            t2459
         } else {
-            t2463
+            t2466
         };
-        let t2465: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2464;
-        let t2466: S = t177 * t2456;
-        let t2467: S = t162 * t2465;
-        let t2468: S = t2466 + t2467;
-        let t2469: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2468;
-        let t2470: S = t2469 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2475: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2456;
-        let t2476: S = t2451 + t2475;
-        let t2477: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2470;
-        let t2478: S = t2456 + t2477;
-        let t2479: S = t723 * t2476;
-        let t2480: S = t188 * t2479;
-        let t2481: S = t1809 + t2480;
-        let t2482: S = t191 * t2476;
+        let t2468: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2467;
+        let t2469: S = t177 * t2459;
+        let t2470: S = t162 * t2468;
+        let t2471: S = t2469 + t2470;
+        let t2472: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2471;
+        let t2473: S = t2472 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2478: S = <S as ::mpc_runtime::Scalar>::constant(0.000008333333333333334)
+            * t2458;
+        let t2479: S = t2454 + t2478;
+        let t2480: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2473;
+        let t2481: S = t2459 + t2480;
+        let t2482: S = t723 * t2479;
         let t2483: S = t188 * t2482;
-        let t2484: S = t1813 + t2483;
-        let t2485: S = -t2478;
-        let t2486: S = if ::mpc_runtime::Scalar::value(t190)
+        let t2484: S = t1812 + t2483;
+        let t2485: S = t191 * t2479;
+        let t2486: S = t188 * t2485;
+        let t2487: S = t1816 + t2486;
+        let t2488: S = -t2481;
+        let t2489: S = if ::mpc_runtime::Scalar::value(t190)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2478
+            t2481
         } else {
-            t2485
+            t2488
         };
-        let t2487: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2486;
-        let t2488: S = t205 * t2478;
-        let t2489: S = t190 * t2487;
-        let t2490: S = t2488 + t2489;
-        let t2491: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2490;
-        let t2492: S = t2491 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2497: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2478;
-        let t2498: S = t2451 + t2497;
-        let t2499: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2492;
-        let t2500: S = t2456 + t2499;
-        let t2501: S = t729 * t2498;
-        let t2502: S = t216 * t2501;
-        let t2503: S = t1843 + t2502;
-        let t2504: S = t219 * t2498;
+        let t2490: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2489;
+        let t2491: S = t205 * t2481;
+        let t2492: S = t190 * t2490;
+        let t2493: S = t2491 + t2492;
+        let t2494: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2493;
+        let t2495: S = t2494 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2500: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2481;
+        let t2501: S = t2454 + t2500;
+        let t2502: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2495;
+        let t2503: S = t2459 + t2502;
+        let t2504: S = t729 * t2501;
         let t2505: S = t216 * t2504;
-        let t2506: S = t1847 + t2505;
-        let t2507: S = -t2500;
-        let t2508: S = if ::mpc_runtime::Scalar::value(t218)
+        let t2506: S = t1846 + t2505;
+        let t2507: S = t219 * t2501;
+        let t2508: S = t216 * t2507;
+        let t2509: S = t1850 + t2508;
+        let t2510: S = -t2503;
+        let t2511: S = if ::mpc_runtime::Scalar::value(t218)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2500
+            t2503
         } else {
-            t2507
+            t2510
         };
-        let t2509: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2508;
-        let t2510: S = t233 * t2500;
-        let t2511: S = t218 * t2509;
-        let t2512: S = t2510 + t2511;
-        let t2513: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2512;
-        let t2514: S = t2513 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2519: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2500;
-        let t2520: S = t2451 + t2519;
-        let t2521: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2514;
-        let t2522: S = t2456 + t2521;
-        let t2523: S = t735 * t2520;
-        let t2524: S = t244 * t2523;
-        let t2525: S = t1877 + t2524;
-        let t2526: S = t247 * t2520;
+        let t2512: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2511;
+        let t2513: S = t233 * t2503;
+        let t2514: S = t218 * t2512;
+        let t2515: S = t2513 + t2514;
+        let t2516: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2515;
+        let t2517: S = t2516 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2522: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2503;
+        let t2523: S = t2454 + t2522;
+        let t2524: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2517;
+        let t2525: S = t2459 + t2524;
+        let t2526: S = t735 * t2523;
         let t2527: S = t244 * t2526;
-        let t2528: S = t1881 + t2527;
-        let t2529: S = -t2522;
-        let t2530: S = if ::mpc_runtime::Scalar::value(t246)
+        let t2528: S = t1880 + t2527;
+        let t2529: S = t247 * t2523;
+        let t2530: S = t244 * t2529;
+        let t2531: S = t1884 + t2530;
+        let t2532: S = -t2525;
+        let t2533: S = if ::mpc_runtime::Scalar::value(t246)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2522
+            t2525
         } else {
-            t2529
+            t2532
         };
-        let t2531: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2530;
-        let t2532: S = t261 * t2522;
-        let t2533: S = t246 * t2531;
-        let t2534: S = t2532 + t2533;
-        let t2535: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2534;
-        let t2536: S = t2535 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2537: S = t2481 + t2503;
-        let t2538: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2537;
-        let t2539: S = t2459 + t2538;
-        let t2540: S = t2525 + t2539;
-        let t2541: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2540;
-        let t2542: S = t2443 + t2541;
-        let t2543: S = t2484 + t2506;
-        let t2544: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2543;
-        let t2545: S = t2462 + t2544;
-        let t2546: S = t2528 + t2545;
-        let t2547: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2546;
-        let t2548: S = t2447 + t2547;
-        let t2549: S = t2478 + t2500;
-        let t2550: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2549;
-        let t2551: S = t2456 + t2550;
-        let t2552: S = t2522 + t2551;
-        let t2553: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2552;
-        let t2554: S = t2451 + t2553;
-        let t2555: S = t2492 + t2514;
-        let t2556: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2555;
-        let t2557: S = t2470 + t2556;
-        let t2558: S = t2536 + t2557;
-        let t2559: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2558;
-        let t2560: S = t2456 + t2559;
-        let t2561: S = t749 * t2554;
-        let t2562: S = t288 * t2561;
-        let t2563: S = t1931 + t2562;
-        let t2564: S = t295 * t2554;
+        let t2534: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2533;
+        let t2535: S = t261 * t2525;
+        let t2536: S = t246 * t2534;
+        let t2537: S = t2535 + t2536;
+        let t2538: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2537;
+        let t2539: S = t2538 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2540: S = t2484 + t2506;
+        let t2541: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2540;
+        let t2542: S = t2462 + t2541;
+        let t2543: S = t2528 + t2542;
+        let t2544: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2543;
+        let t2545: S = t2446 + t2544;
+        let t2546: S = t2487 + t2509;
+        let t2547: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2546;
+        let t2548: S = t2465 + t2547;
+        let t2549: S = t2531 + t2548;
+        let t2550: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2549;
+        let t2551: S = t2450 + t2550;
+        let t2552: S = t2481 + t2503;
+        let t2553: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2552;
+        let t2554: S = t2459 + t2553;
+        let t2555: S = t2525 + t2554;
+        let t2556: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2555;
+        let t2557: S = t2454 + t2556;
+        let t2558: S = t2495 + t2517;
+        let t2559: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2558;
+        let t2560: S = t2473 + t2559;
+        let t2561: S = t2539 + t2560;
+        let t2562: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2561;
+        let t2563: S = t2459 + t2562;
+        let t2564: S = t749 * t2557;
         let t2565: S = t288 * t2564;
-        let t2566: S = t1935 + t2565;
-        let t2567: S = -t2560;
-        let t2568: S = if ::mpc_runtime::Scalar::value(t294)
+        let t2566: S = t1934 + t2565;
+        let t2567: S = t295 * t2557;
+        let t2568: S = t288 * t2567;
+        let t2569: S = t1938 + t2568;
+        let t2570: S = -t2563;
+        let t2571: S = if ::mpc_runtime::Scalar::value(t294)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2560
+            t2563
         } else {
-            t2567
+            t2570
         };
-        let t2569: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2568;
-        let t2570: S = t309 * t2560;
-        let t2571: S = t294 * t2569;
-        let t2572: S = t2570 + t2571;
-        let t2573: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2572;
-        let t2574: S = t2573 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2579: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2560;
-        let t2580: S = t2554 + t2579;
-        let t2581: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2574;
-        let t2582: S = t2560 + t2581;
-        let t2583: S = t755 * t2580;
-        let t2584: S = t320 * t2583;
-        let t2585: S = t1965 + t2584;
-        let t2586: S = t323 * t2580;
+        let t2572: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2571;
+        let t2573: S = t309 * t2563;
+        let t2574: S = t294 * t2572;
+        let t2575: S = t2573 + t2574;
+        let t2576: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2575;
+        let t2577: S = t2576 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2582: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2563;
+        let t2583: S = t2557 + t2582;
+        let t2584: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2577;
+        let t2585: S = t2563 + t2584;
+        let t2586: S = t755 * t2583;
         let t2587: S = t320 * t2586;
-        let t2588: S = t1969 + t2587;
-        let t2589: S = -t2582;
-        let t2590: S = if ::mpc_runtime::Scalar::value(t322)
+        let t2588: S = t1968 + t2587;
+        let t2589: S = t323 * t2583;
+        let t2590: S = t320 * t2589;
+        let t2591: S = t1972 + t2590;
+        let t2592: S = -t2585;
+        let t2593: S = if ::mpc_runtime::Scalar::value(t322)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2582
+            t2585
         } else {
-            t2589
+            t2592
         };
-        let t2591: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2590;
-        let t2592: S = t337 * t2582;
-        let t2593: S = t322 * t2591;
-        let t2594: S = t2592 + t2593;
-        let t2595: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2594;
-        let t2596: S = t2595 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2601: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2582;
-        let t2602: S = t2554 + t2601;
-        let t2603: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2596;
-        let t2604: S = t2560 + t2603;
-        let t2605: S = t761 * t2602;
-        let t2606: S = t348 * t2605;
-        let t2607: S = t1999 + t2606;
-        let t2608: S = t351 * t2602;
+        let t2594: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2593;
+        let t2595: S = t337 * t2585;
+        let t2596: S = t322 * t2594;
+        let t2597: S = t2595 + t2596;
+        let t2598: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2597;
+        let t2599: S = t2598 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2604: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2585;
+        let t2605: S = t2557 + t2604;
+        let t2606: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2599;
+        let t2607: S = t2563 + t2606;
+        let t2608: S = t761 * t2605;
         let t2609: S = t348 * t2608;
-        let t2610: S = t2003 + t2609;
-        let t2611: S = -t2604;
-        let t2612: S = if ::mpc_runtime::Scalar::value(t350)
+        let t2610: S = t2002 + t2609;
+        let t2611: S = t351 * t2605;
+        let t2612: S = t348 * t2611;
+        let t2613: S = t2006 + t2612;
+        let t2614: S = -t2607;
+        let t2615: S = if ::mpc_runtime::Scalar::value(t350)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2604
+            t2607
         } else {
-            t2611
+            t2614
         };
-        let t2613: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2612;
-        let t2614: S = t365 * t2604;
-        let t2615: S = t350 * t2613;
-        let t2616: S = t2614 + t2615;
-        let t2617: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2616;
-        let t2618: S = t2617 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2623: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2604;
-        let t2624: S = t2554 + t2623;
-        let t2625: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2618;
-        let t2626: S = t2560 + t2625;
-        let t2627: S = t767 * t2624;
-        let t2628: S = t376 * t2627;
-        let t2629: S = t2033 + t2628;
-        let t2630: S = t379 * t2624;
+        let t2616: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2615;
+        let t2617: S = t365 * t2607;
+        let t2618: S = t350 * t2616;
+        let t2619: S = t2617 + t2618;
+        let t2620: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2619;
+        let t2621: S = t2620 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2626: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2607;
+        let t2627: S = t2557 + t2626;
+        let t2628: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2621;
+        let t2629: S = t2563 + t2628;
+        let t2630: S = t767 * t2627;
         let t2631: S = t376 * t2630;
-        let t2632: S = t2037 + t2631;
-        let t2633: S = -t2626;
-        let t2634: S = if ::mpc_runtime::Scalar::value(t378)
+        let t2632: S = t2036 + t2631;
+        let t2633: S = t379 * t2627;
+        let t2634: S = t376 * t2633;
+        let t2635: S = t2040 + t2634;
+        let t2636: S = -t2629;
+        let t2637: S = if ::mpc_runtime::Scalar::value(t378)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2626
+            t2629
         } else {
-            t2633
+            t2636
         };
-        let t2635: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2634;
-        let t2636: S = t393 * t2626;
-        let t2637: S = t378 * t2635;
-        let t2638: S = t2636 + t2637;
-        let t2639: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2638;
-        let t2640: S = t2639 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2641: S = t2585 + t2607;
-        let t2642: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2641;
-        let t2643: S = t2563 + t2642;
-        let t2644: S = t2629 + t2643;
-        let t2645: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2644;
-        let t2646: S = t2542 + t2645;
-        let t2647: S = t2588 + t2610;
-        let t2648: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2647;
-        let t2649: S = t2566 + t2648;
-        let t2650: S = t2632 + t2649;
-        let t2651: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2650;
-        let t2652: S = t2548 + t2651;
-        let t2653: S = t2582 + t2604;
-        let t2654: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2653;
-        let t2655: S = t2560 + t2654;
-        let t2656: S = t2626 + t2655;
-        let t2657: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2656;
-        let t2658: S = t2554 + t2657;
-        let t2659: S = t2596 + t2618;
-        let t2660: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2659;
-        let t2661: S = t2574 + t2660;
-        let t2662: S = t2640 + t2661;
-        let t2663: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2662;
-        let t2664: S = t2560 + t2663;
-        let t2665: S = t781 * t2658;
-        let t2666: S = t420 * t2665;
-        let t2667: S = t2087 + t2666;
-        let t2668: S = t427 * t2658;
+        let t2638: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2637;
+        let t2639: S = t393 * t2629;
+        let t2640: S = t378 * t2638;
+        let t2641: S = t2639 + t2640;
+        let t2642: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2641;
+        let t2643: S = t2642 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2644: S = t2588 + t2610;
+        let t2645: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2644;
+        let t2646: S = t2566 + t2645;
+        let t2647: S = t2632 + t2646;
+        let t2648: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2647;
+        let t2649: S = t2545 + t2648;
+        let t2650: S = t2591 + t2613;
+        let t2651: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2650;
+        let t2652: S = t2569 + t2651;
+        let t2653: S = t2635 + t2652;
+        let t2654: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2653;
+        let t2655: S = t2551 + t2654;
+        let t2656: S = t2585 + t2607;
+        let t2657: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2656;
+        let t2658: S = t2563 + t2657;
+        let t2659: S = t2629 + t2658;
+        let t2660: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2659;
+        let t2661: S = t2557 + t2660;
+        let t2662: S = t2599 + t2621;
+        let t2663: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2662;
+        let t2664: S = t2577 + t2663;
+        let t2665: S = t2643 + t2664;
+        let t2666: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2665;
+        let t2667: S = t2563 + t2666;
+        let t2668: S = t781 * t2661;
         let t2669: S = t420 * t2668;
-        let t2670: S = t2091 + t2669;
-        let t2671: S = -t2664;
-        let t2672: S = if ::mpc_runtime::Scalar::value(t426)
+        let t2670: S = t2090 + t2669;
+        let t2671: S = t427 * t2661;
+        let t2672: S = t420 * t2671;
+        let t2673: S = t2094 + t2672;
+        let t2674: S = -t2667;
+        let t2675: S = if ::mpc_runtime::Scalar::value(t426)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2664
+            t2667
         } else {
-            t2671
+            t2674
         };
-        let t2673: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2672;
-        let t2674: S = t441 * t2664;
-        let t2675: S = t426 * t2673;
-        let t2676: S = t2674 + t2675;
-        let t2677: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2676;
-        let t2678: S = t2677 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2683: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2664;
-        let t2684: S = t2658 + t2683;
-        let t2685: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2678;
-        let t2686: S = t2664 + t2685;
-        let t2687: S = t787 * t2684;
-        let t2688: S = t452 * t2687;
-        let t2689: S = t2121 + t2688;
-        let t2690: S = t455 * t2684;
+        let t2676: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2675;
+        let t2677: S = t441 * t2667;
+        let t2678: S = t426 * t2676;
+        let t2679: S = t2677 + t2678;
+        let t2680: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2679;
+        let t2681: S = t2680 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2686: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2667;
+        let t2687: S = t2661 + t2686;
+        let t2688: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2681;
+        let t2689: S = t2667 + t2688;
+        let t2690: S = t787 * t2687;
         let t2691: S = t452 * t2690;
-        let t2692: S = t2125 + t2691;
-        let t2693: S = -t2686;
-        let t2694: S = if ::mpc_runtime::Scalar::value(t454)
+        let t2692: S = t2124 + t2691;
+        let t2693: S = t455 * t2687;
+        let t2694: S = t452 * t2693;
+        let t2695: S = t2128 + t2694;
+        let t2696: S = -t2689;
+        let t2697: S = if ::mpc_runtime::Scalar::value(t454)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2686
+            t2689
         } else {
-            t2693
+            t2696
         };
-        let t2695: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2694;
-        let t2696: S = t469 * t2686;
-        let t2697: S = t454 * t2695;
-        let t2698: S = t2696 + t2697;
-        let t2699: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2698;
-        let t2700: S = t2699 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2705: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2686;
-        let t2706: S = t2658 + t2705;
-        let t2707: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2700;
-        let t2708: S = t2664 + t2707;
-        let t2709: S = t793 * t2706;
-        let t2710: S = t480 * t2709;
-        let t2711: S = t2155 + t2710;
-        let t2712: S = t483 * t2706;
+        let t2698: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2697;
+        let t2699: S = t469 * t2689;
+        let t2700: S = t454 * t2698;
+        let t2701: S = t2699 + t2700;
+        let t2702: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2701;
+        let t2703: S = t2702 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2708: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2689;
+        let t2709: S = t2661 + t2708;
+        let t2710: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2703;
+        let t2711: S = t2667 + t2710;
+        let t2712: S = t793 * t2709;
         let t2713: S = t480 * t2712;
-        let t2714: S = t2159 + t2713;
-        let t2715: S = -t2708;
-        let t2716: S = if ::mpc_runtime::Scalar::value(t482)
+        let t2714: S = t2158 + t2713;
+        let t2715: S = t483 * t2709;
+        let t2716: S = t480 * t2715;
+        let t2717: S = t2162 + t2716;
+        let t2718: S = -t2711;
+        let t2719: S = if ::mpc_runtime::Scalar::value(t482)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2708
+            t2711
         } else {
-            t2715
+            t2718
         };
-        let t2717: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2716;
-        let t2718: S = t497 * t2708;
-        let t2719: S = t482 * t2717;
-        let t2720: S = t2718 + t2719;
-        let t2721: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2720;
-        let t2722: S = t2721 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2727: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2708;
-        let t2728: S = t2658 + t2727;
-        let t2729: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2722;
-        let t2730: S = t2664 + t2729;
-        let t2731: S = t799 * t2728;
-        let t2732: S = t508 * t2731;
-        let t2733: S = t2189 + t2732;
-        let t2734: S = t511 * t2728;
+        let t2720: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2719;
+        let t2721: S = t497 * t2711;
+        let t2722: S = t482 * t2720;
+        let t2723: S = t2721 + t2722;
+        let t2724: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2723;
+        let t2725: S = t2724 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2730: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2711;
+        let t2731: S = t2661 + t2730;
+        let t2732: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2725;
+        let t2733: S = t2667 + t2732;
+        let t2734: S = t799 * t2731;
         let t2735: S = t508 * t2734;
-        let t2736: S = t2193 + t2735;
-        let t2737: S = -t2730;
-        let t2738: S = if ::mpc_runtime::Scalar::value(t510)
+        let t2736: S = t2192 + t2735;
+        let t2737: S = t511 * t2731;
+        let t2738: S = t508 * t2737;
+        let t2739: S = t2196 + t2738;
+        let t2740: S = -t2733;
+        let t2741: S = if ::mpc_runtime::Scalar::value(t510)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2730
+            t2733
         } else {
-            t2737
+            t2740
         };
-        let t2739: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2738;
-        let t2740: S = t525 * t2730;
-        let t2741: S = t510 * t2739;
-        let t2742: S = t2740 + t2741;
-        let t2743: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2742;
-        let t2744: S = t2743 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2745: S = t2689 + t2711;
-        let t2746: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2745;
-        let t2747: S = t2667 + t2746;
-        let t2748: S = t2733 + t2747;
-        let t2749: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2748;
-        let t2750: S = t2646 + t2749;
-        let t2751: S = t2692 + t2714;
-        let t2752: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2751;
-        let t2753: S = t2670 + t2752;
-        let t2754: S = t2736 + t2753;
-        let t2755: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2754;
-        let t2756: S = t2652 + t2755;
-        let t2757: S = t2686 + t2708;
-        let t2758: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2757;
-        let t2759: S = t2664 + t2758;
-        let t2760: S = t2730 + t2759;
-        let t2761: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2760;
-        let t2762: S = t2658 + t2761;
-        let t2763: S = t2700 + t2722;
-        let t2764: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2763;
-        let t2765: S = t2678 + t2764;
-        let t2766: S = t2744 + t2765;
-        let t2767: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2766;
-        let t2768: S = t2664 + t2767;
-        let t2769: S = t813 * t2762;
-        let t2770: S = t552 * t2769;
-        let t2771: S = t2243 + t2770;
-        let t2772: S = t559 * t2762;
+        let t2742: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2741;
+        let t2743: S = t525 * t2733;
+        let t2744: S = t510 * t2742;
+        let t2745: S = t2743 + t2744;
+        let t2746: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2745;
+        let t2747: S = t2746 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2748: S = t2692 + t2714;
+        let t2749: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2748;
+        let t2750: S = t2670 + t2749;
+        let t2751: S = t2736 + t2750;
+        let t2752: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2751;
+        let t2753: S = t2649 + t2752;
+        let t2754: S = t2695 + t2717;
+        let t2755: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2754;
+        let t2756: S = t2673 + t2755;
+        let t2757: S = t2739 + t2756;
+        let t2758: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2757;
+        let t2759: S = t2655 + t2758;
+        let t2760: S = t2689 + t2711;
+        let t2761: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2760;
+        let t2762: S = t2667 + t2761;
+        let t2763: S = t2733 + t2762;
+        let t2764: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2763;
+        let t2765: S = t2661 + t2764;
+        let t2766: S = t2703 + t2725;
+        let t2767: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2766;
+        let t2768: S = t2681 + t2767;
+        let t2769: S = t2747 + t2768;
+        let t2770: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2769;
+        let t2771: S = t2667 + t2770;
+        let t2772: S = t813 * t2765;
         let t2773: S = t552 * t2772;
-        let t2774: S = t2247 + t2773;
-        let t2775: S = -t2768;
-        let t2776: S = if ::mpc_runtime::Scalar::value(t558)
+        let t2774: S = t2246 + t2773;
+        let t2775: S = t559 * t2765;
+        let t2776: S = t552 * t2775;
+        let t2777: S = t2250 + t2776;
+        let t2778: S = -t2771;
+        let t2779: S = if ::mpc_runtime::Scalar::value(t558)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2768
+            t2771
         } else {
-            t2775
+            t2778
         };
-        let t2777: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2776;
-        let t2778: S = t573 * t2768;
-        let t2779: S = t558 * t2777;
-        let t2780: S = t2778 + t2779;
-        let t2781: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2780;
-        let t2782: S = t2781 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2787: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2768;
-        let t2788: S = t2762 + t2787;
-        let t2789: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2782;
-        let t2790: S = t2768 + t2789;
-        let t2791: S = t819 * t2788;
-        let t2792: S = t584 * t2791;
-        let t2793: S = t2277 + t2792;
-        let t2794: S = t587 * t2788;
+        let t2780: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2779;
+        let t2781: S = t573 * t2771;
+        let t2782: S = t558 * t2780;
+        let t2783: S = t2781 + t2782;
+        let t2784: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2783;
+        let t2785: S = t2784 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2790: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2771;
+        let t2791: S = t2765 + t2790;
+        let t2792: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2785;
+        let t2793: S = t2771 + t2792;
+        let t2794: S = t819 * t2791;
         let t2795: S = t584 * t2794;
-        let t2796: S = t2281 + t2795;
-        let t2797: S = -t2790;
-        let t2798: S = if ::mpc_runtime::Scalar::value(t586)
+        let t2796: S = t2280 + t2795;
+        let t2797: S = t587 * t2791;
+        let t2798: S = t584 * t2797;
+        let t2799: S = t2284 + t2798;
+        let t2800: S = -t2793;
+        let t2801: S = if ::mpc_runtime::Scalar::value(t586)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2790
+            t2793
         } else {
-            t2797
+            t2800
         };
-        let t2799: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2798;
-        let t2800: S = t601 * t2790;
-        let t2801: S = t586 * t2799;
-        let t2802: S = t2800 + t2801;
-        let t2803: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2802;
-        let t2804: S = t2803 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2809: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2790;
-        let t2810: S = t2762 + t2809;
-        let t2811: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2804;
-        let t2812: S = t2768 + t2811;
-        let t2813: S = t825 * t2810;
-        let t2814: S = t612 * t2813;
-        let t2815: S = t2311 + t2814;
-        let t2816: S = t615 * t2810;
+        let t2802: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2801;
+        let t2803: S = t601 * t2793;
+        let t2804: S = t586 * t2802;
+        let t2805: S = t2803 + t2804;
+        let t2806: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2805;
+        let t2807: S = t2806 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2812: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2793;
+        let t2813: S = t2765 + t2812;
+        let t2814: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2807;
+        let t2815: S = t2771 + t2814;
+        let t2816: S = t825 * t2813;
         let t2817: S = t612 * t2816;
-        let t2818: S = t2315 + t2817;
-        let t2819: S = -t2812;
-        let t2820: S = if ::mpc_runtime::Scalar::value(t614)
+        let t2818: S = t2314 + t2817;
+        let t2819: S = t615 * t2813;
+        let t2820: S = t612 * t2819;
+        let t2821: S = t2318 + t2820;
+        let t2822: S = -t2815;
+        let t2823: S = if ::mpc_runtime::Scalar::value(t614)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2812
+            t2815
         } else {
-            t2819
+            t2822
         };
-        let t2821: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2820;
-        let t2822: S = t629 * t2812;
-        let t2823: S = t614 * t2821;
-        let t2824: S = t2822 + t2823;
-        let t2825: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2824;
-        let t2826: S = t2825 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2831: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2812;
-        let t2832: S = t2762 + t2831;
-        let t2833: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2826;
-        let t2834: S = t2768 + t2833;
-        let t2835: S = t831 * t2832;
-        let t2836: S = t640 * t2835;
-        let t2837: S = t2345 + t2836;
-        let t2838: S = t643 * t2832;
+        let t2824: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2823;
+        let t2825: S = t629 * t2815;
+        let t2826: S = t614 * t2824;
+        let t2827: S = t2825 + t2826;
+        let t2828: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2827;
+        let t2829: S = t2828 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2834: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2815;
+        let t2835: S = t2765 + t2834;
+        let t2836: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2829;
+        let t2837: S = t2771 + t2836;
+        let t2838: S = t831 * t2835;
         let t2839: S = t640 * t2838;
-        let t2840: S = t2349 + t2839;
-        let t2841: S = -t2834;
-        let t2842: S = if ::mpc_runtime::Scalar::value(t642)
+        let t2840: S = t2348 + t2839;
+        let t2841: S = t643 * t2835;
+        let t2842: S = t640 * t2841;
+        let t2843: S = t2352 + t2842;
+        let t2844: S = -t2837;
+        let t2845: S = if ::mpc_runtime::Scalar::value(t642)
             >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
         {
-            t2834
+            t2837
         } else {
-            t2841
+            t2844
         };
-        let t2843: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2842;
-        let t2844: S = t657 * t2834;
-        let t2845: S = t642 * t2843;
-        let t2846: S = t2844 + t2845;
-        let t2847: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2846;
-        let t2848: S = t2847 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2849: S = t2793 + t2815;
-        let t2850: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2849;
-        let t2851: S = t2771 + t2850;
-        let t2852: S = t2837 + t2851;
-        let t2853: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2852;
-        let t2854: S = t2750 + t2853;
-        let t2855: S = t2796 + t2818;
-        let t2856: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2855;
-        let t2857: S = t2774 + t2856;
-        let t2858: S = t2840 + t2857;
-        let t2859: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2858;
-        let t2860: S = t2756 + t2859;
-        let t2861: S = t2790 + t2812;
-        let t2862: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2861;
-        let t2863: S = t2768 + t2862;
-        let t2864: S = t2834 + t2863;
-        let t2865: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2864;
-        let t2866: S = t2762 + t2865;
-        let t2867: S = t2804 + t2826;
-        let t2868: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2867;
-        let t2869: S = t2782 + t2868;
-        let t2870: S = t2848 + t2869;
-        let t2871: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2870;
-        let t2872: S = t2768 + t2871;
+        let t2846: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2845;
+        let t2847: S = t657 * t2837;
+        let t2848: S = t642 * t2846;
+        let t2849: S = t2847 + t2848;
+        let t2850: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2849;
+        let t2851: S = t2850 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2852: S = t2796 + t2818;
+        let t2853: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2852;
+        let t2854: S = t2774 + t2853;
+        let t2855: S = t2840 + t2854;
+        let t2856: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2855;
+        let t2857: S = t2753 + t2856;
+        let t2858: S = t2799 + t2821;
+        let t2859: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2858;
+        let t2860: S = t2777 + t2859;
+        let t2861: S = t2843 + t2860;
+        let t2862: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2861;
+        let t2863: S = t2759 + t2862;
+        let t2864: S = t2793 + t2815;
+        let t2865: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2864;
+        let t2866: S = t2771 + t2865;
+        let t2867: S = t2837 + t2866;
+        let t2868: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2867;
+        let t2869: S = t2765 + t2868;
+        let t2870: S = t2807 + t2829;
+        let t2871: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2870;
+        let t2872: S = t2785 + t2871;
+        let t2873: S = t2851 + t2872;
+        let t2874: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
+            * t2873;
+        let t2875: S = t2771 + t2874;
         (
             [t666, t672, t678, t684, t690],
             [
@@ -4167,26 +4169,26 @@ impl AsrTrackerRti {
                 t1664,
                 t1213,
                 t1670,
-                t2373,
-                t2373,
-                t2854,
-                t2854,
-                t2379,
-                t2379,
-                t2860,
-                t2860,
-                t2385,
-                t2385,
-                t2866,
-                t2866,
-                t2391,
-                t2391,
-                t2391,
-                t2391,
-                t2397,
-                t2397,
-                t2872,
-                t2872,
+                t2376,
+                t2376,
+                t2857,
+                t2857,
+                t2382,
+                t2382,
+                t2863,
+                t2863,
+                t2388,
+                t2388,
+                t2869,
+                t2869,
+                t2394,
+                t2394,
+                t2394,
+                t2394,
+                t2400,
+                t2400,
+                t2875,
+                t2875,
             ],
         )
     }

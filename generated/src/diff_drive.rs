@@ -193,16 +193,15 @@ impl DiffDrive {
         let t3: S = u[0usize];
         let t4: S = u[1usize];
         let t6: S = t3 + t4;
-        let t7: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t6;
-        let t10: S = t7 * <S as ::mpc_runtime::Scalar>::constant(0.5);
-        let t11: S = t4 - t3;
-        let t12: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t11;
-        let t14: S = t12 / <S as ::mpc_runtime::Scalar>::constant(0.3);
-        let t15: S = ::mpc_runtime::Scalar::cos(t2);
-        let t16: S = t10 * t15;
-        let t17: S = ::mpc_runtime::Scalar::sin(t2);
-        let t18: S = t10 * t17;
-        [t16, t18, t14]
+        let t11: S = t6 * <S as ::mpc_runtime::Scalar>::constant(0.025);
+        let t12: S = t4 - t3;
+        let t13: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t12;
+        let t15: S = t13 / <S as ::mpc_runtime::Scalar>::constant(0.3);
+        let t16: S = ::mpc_runtime::Scalar::cos(t2);
+        let t17: S = t11 * t16;
+        let t18: S = ::mpc_runtime::Scalar::sin(t2);
+        let t19: S = t11 * t18;
+        [t17, t19, t15]
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
     #[allow(unused_variables, clippy::all)]
@@ -217,59 +216,58 @@ impl DiffDrive {
         let t3: S = u[0usize];
         let t4: S = u[1usize];
         let t6: S = t3 + t4;
-        let t7: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t6;
-        let t10: S = t7 * <S as ::mpc_runtime::Scalar>::constant(0.5);
-        let t11: S = t4 - t3;
-        let t12: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t11;
-        let t14: S = t12 / <S as ::mpc_runtime::Scalar>::constant(0.3);
-        let t15: S = ::mpc_runtime::Scalar::cos(t2);
-        let t16: S = t10 * t15;
-        let t17: S = ::mpc_runtime::Scalar::sin(t2);
-        let t18: S = t10 * t17;
-        let t24: S = t14 * <S as ::mpc_runtime::Scalar>::constant(0.025);
+        let t11: S = t6 * <S as ::mpc_runtime::Scalar>::constant(0.025);
+        let t12: S = t4 - t3;
+        let t13: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t12;
+        let t15: S = t13 / <S as ::mpc_runtime::Scalar>::constant(0.3);
+        let t16: S = ::mpc_runtime::Scalar::cos(t2);
+        let t17: S = t11 * t16;
+        let t18: S = ::mpc_runtime::Scalar::sin(t2);
+        let t19: S = t11 * t18;
+        let t24: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t15;
         let t25: S = t2 + t24;
         let t26: S = ::mpc_runtime::Scalar::cos(t25);
-        let t27: S = t10 * t26;
+        let t27: S = t11 * t26;
         let t28: S = ::mpc_runtime::Scalar::sin(t25);
-        let t29: S = t10 * t28;
-        let t38: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t14;
+        let t29: S = t11 * t28;
+        let t38: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t15;
         let t39: S = t2 + t38;
         let t40: S = ::mpc_runtime::Scalar::cos(t39);
-        let t41: S = t10 * t40;
+        let t41: S = t11 * t40;
         let t42: S = ::mpc_runtime::Scalar::sin(t39);
-        let t43: S = t10 * t42;
+        let t43: S = t11 * t42;
         let t44: S = t27 + t27;
         let t45: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t44;
-        let t46: S = t16 + t45;
+        let t46: S = t17 + t45;
         let t47: S = t41 + t46;
         let t49: S = t47 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333);
         let t50: S = t0 + t49;
         let t51: S = t29 + t29;
         let t52: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t51;
-        let t53: S = t18 + t52;
+        let t53: S = t19 + t52;
         let t54: S = t43 + t53;
         let t55: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t54;
         let t56: S = t1 + t55;
-        let t57: S = t14 + t14;
+        let t57: S = t15 + t15;
         let t58: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t57;
-        let t59: S = t14 + t58;
-        let t60: S = t14 + t59;
+        let t59: S = t15 + t58;
+        let t60: S = t15 + t59;
         let t61: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t60;
         let t62: S = t2 + t61;
         let t63: S = ::mpc_runtime::Scalar::cos(t62);
-        let t64: S = t10 * t63;
+        let t64: S = t11 * t63;
         let t65: S = ::mpc_runtime::Scalar::sin(t62);
-        let t66: S = t10 * t65;
+        let t66: S = t11 * t65;
         let t71: S = t24 + t62;
         let t72: S = ::mpc_runtime::Scalar::cos(t71);
-        let t73: S = t10 * t72;
+        let t73: S = t11 * t72;
         let t74: S = ::mpc_runtime::Scalar::sin(t71);
-        let t75: S = t10 * t74;
+        let t75: S = t11 * t74;
         let t84: S = t38 + t62;
         let t85: S = ::mpc_runtime::Scalar::cos(t84);
-        let t86: S = t10 * t85;
+        let t86: S = t11 * t85;
         let t87: S = ::mpc_runtime::Scalar::sin(t84);
-        let t88: S = t10 * t87;
+        let t88: S = t11 * t87;
         let t89: S = t73 + t73;
         let t90: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t89;
         let t91: S = t64 + t90;
@@ -306,59 +304,58 @@ impl DiffDrive {
         let t3: S = u[0usize];
         let t4: S = u[1usize];
         let t6: S = t3 + t4;
-        let t7: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t6;
-        let t10: S = t7 * <S as ::mpc_runtime::Scalar>::constant(0.5);
-        let t11: S = t4 - t3;
-        let t12: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t11;
-        let t14: S = t12 / <S as ::mpc_runtime::Scalar>::constant(0.3);
-        let t15: S = ::mpc_runtime::Scalar::cos(t2);
-        let t16: S = t10 * t15;
-        let t17: S = ::mpc_runtime::Scalar::sin(t2);
-        let t18: S = t10 * t17;
-        let t24: S = t14 * <S as ::mpc_runtime::Scalar>::constant(0.025);
+        let t11: S = t6 * <S as ::mpc_runtime::Scalar>::constant(0.025);
+        let t12: S = t4 - t3;
+        let t13: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t12;
+        let t15: S = t13 / <S as ::mpc_runtime::Scalar>::constant(0.3);
+        let t16: S = ::mpc_runtime::Scalar::cos(t2);
+        let t17: S = t11 * t16;
+        let t18: S = ::mpc_runtime::Scalar::sin(t2);
+        let t19: S = t11 * t18;
+        let t24: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t15;
         let t25: S = t2 + t24;
         let t26: S = ::mpc_runtime::Scalar::cos(t25);
-        let t27: S = t10 * t26;
+        let t27: S = t11 * t26;
         let t28: S = ::mpc_runtime::Scalar::sin(t25);
-        let t29: S = t10 * t28;
-        let t38: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t14;
+        let t29: S = t11 * t28;
+        let t38: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t15;
         let t39: S = t2 + t38;
         let t40: S = ::mpc_runtime::Scalar::cos(t39);
-        let t41: S = t10 * t40;
+        let t41: S = t11 * t40;
         let t42: S = ::mpc_runtime::Scalar::sin(t39);
-        let t43: S = t10 * t42;
+        let t43: S = t11 * t42;
         let t44: S = t27 + t27;
         let t45: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t44;
-        let t46: S = t16 + t45;
+        let t46: S = t17 + t45;
         let t47: S = t41 + t46;
         let t49: S = t47 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333);
         let t50: S = t0 + t49;
         let t51: S = t29 + t29;
         let t52: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t51;
-        let t53: S = t18 + t52;
+        let t53: S = t19 + t52;
         let t54: S = t43 + t53;
         let t55: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t54;
         let t56: S = t1 + t55;
-        let t57: S = t14 + t14;
+        let t57: S = t15 + t15;
         let t58: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t57;
-        let t59: S = t14 + t58;
-        let t60: S = t14 + t59;
+        let t59: S = t15 + t58;
+        let t60: S = t15 + t59;
         let t61: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t60;
         let t62: S = t2 + t61;
         let t63: S = ::mpc_runtime::Scalar::cos(t62);
-        let t64: S = t10 * t63;
+        let t64: S = t11 * t63;
         let t65: S = ::mpc_runtime::Scalar::sin(t62);
-        let t66: S = t10 * t65;
+        let t66: S = t11 * t65;
         let t71: S = t24 + t62;
         let t72: S = ::mpc_runtime::Scalar::cos(t71);
-        let t73: S = t10 * t72;
+        let t73: S = t11 * t72;
         let t74: S = ::mpc_runtime::Scalar::sin(t71);
-        let t75: S = t10 * t74;
+        let t75: S = t11 * t74;
         let t84: S = t38 + t62;
         let t85: S = ::mpc_runtime::Scalar::cos(t84);
-        let t86: S = t10 * t85;
+        let t86: S = t11 * t85;
         let t87: S = ::mpc_runtime::Scalar::sin(t84);
-        let t88: S = t10 * t87;
+        let t88: S = t11 * t87;
         let t89: S = t73 + t73;
         let t90: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t89;
         let t91: S = t64 + t90;
@@ -372,12 +369,12 @@ impl DiffDrive {
         let t99: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t98;
         let t100: S = t56 + t99;
         let t101: S = t61 + t62;
-        let t104: S = -t17;
-        let t105: S = t10 * t104;
+        let t104: S = -t18;
+        let t105: S = t11 * t104;
         let t107: S = -t28;
-        let t108: S = t10 * t107;
+        let t108: S = t11 * t107;
         let t111: S = -t42;
-        let t112: S = t10 * t111;
+        let t112: S = t11 * t111;
         let t113: S = t108 + t108;
         let t114: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t113;
         let t115: S = t105 + t114;
@@ -385,11 +382,11 @@ impl DiffDrive {
         let t117: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
             * t116;
         let t118: S = -t65;
-        let t119: S = t10 * t118;
+        let t119: S = t11 * t118;
         let t123: S = -t74;
-        let t124: S = t10 * t123;
+        let t124: S = t11 * t123;
         let t131: S = -t87;
-        let t132: S = t10 * t131;
+        let t132: S = t11 * t131;
         let t133: S = t124 + t124;
         let t134: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t133;
         let t135: S = t119 + t134;
@@ -398,145 +395,145 @@ impl DiffDrive {
             * t136;
         let t138: S = t117 + t137;
         let t139: S = t49 + t93;
-        let t143: S = t15 * <S as ::mpc_runtime::Scalar>::constant(0.025);
-        let t144: S = t17 * <S as ::mpc_runtime::Scalar>::constant(0.025);
-        let t148: S = t107
+        let t143: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t16;
+        let t144: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t18;
+        let t149: S = t107
             * <S as ::mpc_runtime::Scalar>::constant(-0.0041666666666666675);
-        let t149: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t26;
-        let t150: S = t10 * t148;
-        let t151: S = t149 + t150;
-        let t152: S = t26
+        let t150: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t26;
+        let t151: S = t11 * t149;
+        let t152: S = t150 + t151;
+        let t153: S = t26
             * <S as ::mpc_runtime::Scalar>::constant(-0.0041666666666666675);
-        let t153: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t28;
-        let t154: S = t10 * t152;
-        let t155: S = t153 + t154;
-        let t161: S = t111
+        let t154: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t28;
+        let t155: S = t11 * t153;
+        let t156: S = t154 + t155;
+        let t162: S = t111
             * <S as ::mpc_runtime::Scalar>::constant(-0.008333333333333335);
-        let t162: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t40;
-        let t163: S = t10 * t161;
-        let t164: S = t162 + t163;
-        let t165: S = t40
+        let t163: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t40;
+        let t164: S = t11 * t162;
+        let t165: S = t163 + t164;
+        let t166: S = t40
             * <S as ::mpc_runtime::Scalar>::constant(-0.008333333333333335);
-        let t166: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t42;
-        let t167: S = t10 * t165;
-        let t168: S = t166 + t167;
-        let t169: S = t151 + t151;
-        let t170: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t169;
-        let t171: S = t143 + t170;
-        let t172: S = t164 + t171;
-        let t173: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t172;
-        let t174: S = t155 + t155;
-        let t175: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t174;
-        let t176: S = t144 + t175;
-        let t177: S = t168 + t176;
-        let t178: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t177;
-        let t183: S = t118
+        let t167: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t42;
+        let t168: S = t11 * t166;
+        let t169: S = t167 + t168;
+        let t170: S = t152 + t152;
+        let t171: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t170;
+        let t172: S = t143 + t171;
+        let t173: S = t165 + t172;
+        let t174: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t173;
+        let t175: S = t156 + t156;
+        let t176: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t175;
+        let t177: S = t144 + t176;
+        let t178: S = t169 + t177;
+        let t179: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t178;
+        let t184: S = t118
             * <S as ::mpc_runtime::Scalar>::constant(-0.008333333333333335);
-        let t184: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t63;
-        let t185: S = t10 * t183;
-        let t186: S = t184 + t185;
-        let t187: S = t63
+        let t185: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t63;
+        let t186: S = t11 * t184;
+        let t187: S = t185 + t186;
+        let t188: S = t63
             * <S as ::mpc_runtime::Scalar>::constant(-0.008333333333333335);
-        let t188: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t65;
-        let t189: S = t10 * t187;
-        let t190: S = t188 + t189;
-        let t196: S = t123
+        let t189: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t65;
+        let t190: S = t11 * t188;
+        let t191: S = t189 + t190;
+        let t197: S = t123
             * <S as ::mpc_runtime::Scalar>::constant(-0.012500000000000002);
-        let t197: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t72;
-        let t198: S = t10 * t196;
-        let t199: S = t197 + t198;
-        let t200: S = t72
+        let t198: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t72;
+        let t199: S = t11 * t197;
+        let t200: S = t198 + t199;
+        let t201: S = t72
             * <S as ::mpc_runtime::Scalar>::constant(-0.012500000000000002);
-        let t201: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t74;
-        let t202: S = t10 * t200;
-        let t203: S = t201 + t202;
-        let t213: S = t131
+        let t202: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t74;
+        let t203: S = t11 * t201;
+        let t204: S = t202 + t203;
+        let t214: S = t131
             * <S as ::mpc_runtime::Scalar>::constant(-0.01666666666666667);
-        let t214: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t85;
-        let t215: S = t10 * t213;
-        let t216: S = t214 + t215;
-        let t217: S = t85 * <S as ::mpc_runtime::Scalar>::constant(-0.01666666666666667);
-        let t218: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t87;
-        let t219: S = t10 * t217;
-        let t220: S = t218 + t219;
-        let t221: S = t199 + t199;
-        let t222: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t221;
-        let t223: S = t186 + t222;
-        let t224: S = t216 + t223;
-        let t225: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t224;
-        let t226: S = t173 + t225;
-        let t227: S = t203 + t203;
-        let t228: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t227;
-        let t229: S = t190 + t228;
-        let t230: S = t220 + t229;
-        let t231: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t230;
-        let t232: S = t178 + t231;
-        let t235: S = t107
+        let t215: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t85;
+        let t216: S = t11 * t214;
+        let t217: S = t215 + t216;
+        let t218: S = t85 * <S as ::mpc_runtime::Scalar>::constant(-0.01666666666666667);
+        let t219: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t87;
+        let t220: S = t11 * t218;
+        let t221: S = t219 + t220;
+        let t222: S = t200 + t200;
+        let t223: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t222;
+        let t224: S = t187 + t223;
+        let t225: S = t217 + t224;
+        let t226: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t225;
+        let t227: S = t174 + t226;
+        let t228: S = t204 + t204;
+        let t229: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t228;
+        let t230: S = t191 + t229;
+        let t231: S = t221 + t230;
+        let t232: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t231;
+        let t233: S = t179 + t232;
+        let t236: S = t107
             * <S as ::mpc_runtime::Scalar>::constant(0.0041666666666666675);
-        let t236: S = t10 * t235;
-        let t237: S = t149 + t236;
-        let t238: S = t26
+        let t237: S = t11 * t236;
+        let t238: S = t150 + t237;
+        let t239: S = t26
             * <S as ::mpc_runtime::Scalar>::constant(0.0041666666666666675);
-        let t239: S = t10 * t238;
-        let t240: S = t153 + t239;
-        let t246: S = t111
+        let t240: S = t11 * t239;
+        let t241: S = t154 + t240;
+        let t247: S = t111
             * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333335);
-        let t247: S = t10 * t246;
-        let t248: S = t162 + t247;
-        let t249: S = t40 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333335);
-        let t250: S = t10 * t249;
-        let t251: S = t166 + t250;
-        let t252: S = t237 + t237;
-        let t253: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t252;
-        let t254: S = t143 + t253;
-        let t255: S = t248 + t254;
-        let t256: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t255;
-        let t257: S = t240 + t240;
-        let t258: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t257;
-        let t259: S = t144 + t258;
-        let t260: S = t251 + t259;
-        let t261: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t260;
-        let t266: S = t118
+        let t248: S = t11 * t247;
+        let t249: S = t163 + t248;
+        let t250: S = t40 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333335);
+        let t251: S = t11 * t250;
+        let t252: S = t167 + t251;
+        let t253: S = t238 + t238;
+        let t254: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t253;
+        let t255: S = t143 + t254;
+        let t256: S = t249 + t255;
+        let t257: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t256;
+        let t258: S = t241 + t241;
+        let t259: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t258;
+        let t260: S = t144 + t259;
+        let t261: S = t252 + t260;
+        let t262: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t261;
+        let t267: S = t118
             * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333335);
-        let t267: S = t10 * t266;
-        let t268: S = t184 + t267;
-        let t269: S = t63 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333335);
-        let t270: S = t10 * t269;
-        let t271: S = t188 + t270;
-        let t277: S = t123
+        let t268: S = t11 * t267;
+        let t269: S = t185 + t268;
+        let t270: S = t63 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333335);
+        let t271: S = t11 * t270;
+        let t272: S = t189 + t271;
+        let t278: S = t123
             * <S as ::mpc_runtime::Scalar>::constant(0.012500000000000002);
-        let t278: S = t10 * t277;
-        let t279: S = t197 + t278;
-        let t280: S = t72 * <S as ::mpc_runtime::Scalar>::constant(0.012500000000000002);
-        let t281: S = t10 * t280;
-        let t282: S = t201 + t281;
-        let t292: S = t131 * <S as ::mpc_runtime::Scalar>::constant(0.01666666666666667);
-        let t293: S = t10 * t292;
-        let t294: S = t214 + t293;
-        let t295: S = t85 * <S as ::mpc_runtime::Scalar>::constant(0.01666666666666667);
-        let t296: S = t10 * t295;
-        let t297: S = t218 + t296;
-        let t298: S = t279 + t279;
-        let t299: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t298;
-        let t300: S = t268 + t299;
-        let t301: S = t294 + t300;
-        let t302: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t301;
-        let t303: S = t256 + t302;
-        let t304: S = t282 + t282;
-        let t305: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t304;
-        let t306: S = t271 + t305;
-        let t307: S = t297 + t306;
-        let t308: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t307;
-        let t309: S = t261 + t308;
-        ([t94, t100, t101], [t138, t139, t226, t303, t232, t309])
+        let t279: S = t11 * t278;
+        let t280: S = t198 + t279;
+        let t281: S = t72 * <S as ::mpc_runtime::Scalar>::constant(0.012500000000000002);
+        let t282: S = t11 * t281;
+        let t283: S = t202 + t282;
+        let t293: S = t131 * <S as ::mpc_runtime::Scalar>::constant(0.01666666666666667);
+        let t294: S = t11 * t293;
+        let t295: S = t215 + t294;
+        let t296: S = t85 * <S as ::mpc_runtime::Scalar>::constant(0.01666666666666667);
+        let t297: S = t11 * t296;
+        let t298: S = t219 + t297;
+        let t299: S = t280 + t280;
+        let t300: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t299;
+        let t301: S = t269 + t300;
+        let t302: S = t295 + t301;
+        let t303: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t302;
+        let t304: S = t257 + t303;
+        let t305: S = t283 + t283;
+        let t306: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t305;
+        let t307: S = t272 + t306;
+        let t308: S = t298 + t307;
+        let t309: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t308;
+        let t310: S = t262 + t309;
+        ([t94, t100, t101], [t138, t139, t227, t304, t233, t310])
     }
     ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
     #[allow(unused_variables, clippy::all)]
@@ -642,7 +639,7 @@ impl DiffDrive {
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
     /// derivatives, condensing) and one prediction, counted in the macro; an SQP
     /// iteration repeats it.
-    pub const GENERATED_OPERATIONS: usize = 8437usize;
+    pub const GENERATED_OPERATIONS: usize = 8397usize;
     /// Whether the condensing code is unrolled over the stages (else a loop).
     pub const UNROLLED: bool = true;
 }

@@ -5852,49 +5852,49 @@ impl ObstacleUnicycleExact {
         let t260_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t260;
         let t263: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t111;
         let t269: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t100;
-        let t477: S = t256_inv;
-        let t478: S = t258 * t477;
-        let t479: S = t478 * t260_inv;
-        let t480: S = t477 + t479;
-        let t481: S = t263 * t480;
-        let t482: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t481;
-        let t483: S = t117 * t482;
-        let t484: S = -t483;
-        let t485: S = t484 * t116_inv;
-        let t486: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t477;
-        let t492: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t479;
-        let t497: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t480;
-        let t529: S = t477 * t486;
-        let t530: S = -t529;
-        let t531: S = t530 * t256_inv;
-        let t532: S = t258 * t531;
-        let t533: S = t529 + t532;
-        let t534: S = t479 * t492;
-        let t535: S = t533 - t534;
-        let t536: S = t535 * t260_inv;
-        let t537: S = t531 + t536;
-        let t538: S = t480 * t497;
-        let t539: S = t263 * t537;
-        let t540: S = t538 + t539;
-        let t541: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t540;
-        let t542: S = t482 * t485;
-        let t543: S = t117 * t541;
-        let t544: S = t542 + t543;
-        let t545: S = -t544;
-        let t546: S = t545 - t542;
-        let t547: S = t546 * t116_inv;
-        let t548: S = t255 * t485;
-        let t549: S = t269 * t485;
-        let t550: S = t255 * t255;
-        let t551: S = t547 * t550;
-        let t552: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t485;
-        let t553: S = t551 + t552;
-        let t599: S = t255 * t269;
-        let t600: S = t547 * t599;
-        let t601: S = t269 * t269;
-        let t602: S = t547 * t601;
-        let t603: S = t552 + t602;
-        (t117, [t548, t549], [t553, t600, t603])
+        let t484: S = t256_inv;
+        let t485: S = t258 * t484;
+        let t486: S = t485 * t260_inv;
+        let t487: S = t484 + t486;
+        let t488: S = t263 * t487;
+        let t489: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t488;
+        let t490: S = t117 * t489;
+        let t491: S = -t490;
+        let t492: S = t491 * t116_inv;
+        let t493: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t484;
+        let t499: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t486;
+        let t504: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t487;
+        let t536: S = t484 * t493;
+        let t537: S = -t536;
+        let t538: S = t537 * t256_inv;
+        let t539: S = t258 * t538;
+        let t540: S = t536 + t539;
+        let t541: S = t486 * t499;
+        let t542: S = t540 - t541;
+        let t543: S = t542 * t260_inv;
+        let t544: S = t538 + t543;
+        let t545: S = t487 * t504;
+        let t546: S = t263 * t544;
+        let t547: S = t545 + t546;
+        let t548: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t547;
+        let t549: S = t489 * t492;
+        let t550: S = t117 * t548;
+        let t551: S = t549 + t550;
+        let t552: S = -t551;
+        let t553: S = t552 - t549;
+        let t554: S = t553 * t116_inv;
+        let t555: S = t255 * t492;
+        let t556: S = t269 * t492;
+        let t557: S = t255 * t255;
+        let t558: S = t554 * t557;
+        let t559: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t492;
+        let t560: S = t558 + t559;
+        let t606: S = t255 * t269;
+        let t607: S = t554 * t606;
+        let t608: S = t269 * t269;
+        let t609: S = t554 * t608;
+        let t610: S = t559 + t609;
+        (t117, [t555, t556], [t560, t607, t610])
     }
     ///Penalty 0's value alone (what the objective sums).
     #[allow(unused_variables, clippy::all)]
@@ -5961,18 +5961,18 @@ impl ObstacleUnicycleExact {
         let t260: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t110;
         let t263: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t111;
         let t269: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t100;
-        let t477: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t256;
-        let t478: S = t258 * t477;
-        let t479: S = t478 / t260;
-        let t480: S = t477 + t479;
-        let t481: S = t263 * t480;
-        let t482: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t481;
-        let t483: S = t117 * t482;
-        let t484: S = -t483;
-        let t485: S = t484 * t116_inv;
-        let t548: S = t255 * t485;
-        let t549: S = t269 * t485;
-        (t117, [t548, t549])
+        let t484: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t256;
+        let t485: S = t258 * t484;
+        let t486: S = t485 / t260;
+        let t487: S = t484 + t486;
+        let t488: S = t263 * t487;
+        let t489: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t488;
+        let t490: S = t117 * t489;
+        let t491: S = -t490;
+        let t492: S = t491 * t116_inv;
+        let t555: S = t255 * t492;
+        let t556: S = t269 * t492;
+        (t117, [t555, t556])
     }
     ///The declared continuous dynamics: `x' = f(x, u, p)`.
     #[allow(unused_variables, clippy::all)]
@@ -6285,96 +6285,101 @@ impl ObstacleUnicycleExact {
         let t340: S = -t219;
         let t344: S = -t228;
         let t350: S = -t241;
-        let t358: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t196;
-        let t362: S = t196 + t196;
-        let t363: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t362;
-        let t364: S = t203 + t363;
-        let t365: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t364;
-        let t366: S = t158 + t158;
-        let t367: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t366;
-        let t368: S = t205 + t367;
-        let t369: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t368;
-        let t382: S = t226 + t226;
-        let t383: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t382;
-        let t384: S = t217 + t383;
-        let t385: S = t239 + t384;
-        let t386: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t385;
-        let t387: S = t365 + t386;
-        let t388: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t282;
-        let t389: S = t3 * t388;
-        let t392: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t286;
+        let t359: S = t123
+            * <S as ::mpc_runtime::Scalar>::constant(0.0006250000000000001);
+        let t364: S = t196 + t196;
+        let t365: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t364;
+        let t366: S = t203 + t365;
+        let t367: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t366;
+        let t368: S = t158 + t158;
+        let t369: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t368;
+        let t370: S = t205 + t369;
+        let t371: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t370;
+        let t386: S = t226 + t226;
+        let t387: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t386;
+        let t388: S = t217 + t387;
+        let t389: S = t239 + t388;
+        let t390: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t389;
+        let t391: S = t367 + t390;
+        let t392: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t282;
         let t393: S = t3 * t392;
-        let t394: S = t389 + t389;
-        let t395: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t394;
-        let t396: S = t393 + t395;
-        let t397: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t396;
-        let t398: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t293;
-        let t399: S = t3 * t398;
-        let t402: S = <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001) * t297;
+        let t396: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t286;
+        let t397: S = t3 * t396;
+        let t398: S = t393 + t393;
+        let t399: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t398;
+        let t400: S = t397 + t399;
+        let t401: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t400;
+        let t402: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t293;
         let t403: S = t3 * t402;
-        let t408: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t303;
-        let t409: S = t3 * t408;
-        let t410: S = t403 + t403;
-        let t411: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t410;
-        let t412: S = t399 + t411;
-        let t413: S = t409 + t412;
-        let t414: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t413;
-        let t415: S = t397 + t414;
-        let t416: S = t228 + t228;
-        let t417: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t416;
-        let t418: S = t219 + t417;
-        let t419: S = t241 + t418;
-        let t420: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t419;
-        let t421: S = t369 + t420;
-        let t422: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t330;
-        let t423: S = t3 * t422;
-        let t424: S = t3 * t358;
-        let t429: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t334;
-        let t430: S = t3 * t429;
-        let t431: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t203;
-        let t432: S = t3 * t431;
-        let t433: S = t423 + t423;
-        let t434: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t433;
-        let t435: S = t430 + t434;
-        let t436: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t435;
-        let t437: S = t424 + t424;
-        let t438: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t437;
-        let t439: S = t432 + t438;
-        let t440: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t439;
-        let t441: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t340;
-        let t442: S = t3 * t441;
-        let t443: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t217;
-        let t444: S = t3 * t443;
-        let t449: S = <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001) * t344;
-        let t450: S = t3 * t449;
-        let t451: S = <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001) * t226;
-        let t452: S = t3 * t451;
-        let t461: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t350;
-        let t462: S = t3 * t461;
-        let t463: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t239;
-        let t464: S = t3 * t463;
-        let t465: S = t450 + t450;
-        let t466: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t465;
-        let t467: S = t442 + t466;
-        let t468: S = t462 + t467;
-        let t469: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t468;
-        let t470: S = t436 + t469;
-        let t471: S = t452 + t452;
-        let t472: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t471;
-        let t473: S = t444 + t472;
-        let t474: S = t464 + t473;
-        let t475: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t474;
-        let t476: S = t440 + t475;
+        let t406: S = <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001) * t297;
+        let t407: S = t3 * t406;
+        let t412: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t303;
+        let t413: S = t3 * t412;
+        let t414: S = t407 + t407;
+        let t415: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t414;
+        let t416: S = t403 + t415;
+        let t417: S = t413 + t416;
+        let t418: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t417;
+        let t419: S = t401 + t418;
+        let t420: S = t228 + t228;
+        let t421: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t420;
+        let t422: S = t219 + t421;
+        let t423: S = t241 + t422;
+        let t424: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t423;
+        let t425: S = t371 + t424;
+        let t426: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t330;
+        let t427: S = t3 * t426;
+        let t428: S = t3 * t359;
+        let t433: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t334;
+        let t434: S = t3 * t433;
+        let t436: S = t127
+            * <S as ::mpc_runtime::Scalar>::constant(0.0025000000000000005);
+        let t437: S = t3 * t436;
+        let t438: S = t427 + t427;
+        let t439: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t438;
+        let t440: S = t434 + t439;
+        let t441: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t440;
+        let t442: S = t428 + t428;
+        let t443: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t442;
+        let t444: S = t437 + t443;
+        let t445: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t444;
+        let t446: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t340;
+        let t447: S = t3 * t446;
+        let t448: S = t134
+            * <S as ::mpc_runtime::Scalar>::constant(0.0025000000000000005);
+        let t449: S = t3 * t448;
+        let t454: S = <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001) * t344;
+        let t455: S = t3 * t454;
+        let t457: S = t139
+            * <S as ::mpc_runtime::Scalar>::constant(0.0056250000000000015);
+        let t458: S = t3 * t457;
+        let t467: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t350;
+        let t468: S = t3 * t467;
+        let t470: S = t147
+            * <S as ::mpc_runtime::Scalar>::constant(0.010000000000000002);
+        let t471: S = t3 * t470;
+        let t472: S = t455 + t455;
+        let t473: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t472;
+        let t474: S = t447 + t473;
+        let t475: S = t468 + t474;
+        let t476: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t475;
+        let t477: S = t441 + t476;
+        let t478: S = t458 + t458;
+        let t479: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t478;
+        let t480: S = t449 + t479;
+        let t481: S = t471 + t480;
+        let t482: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
+            * t481;
+        let t483: S = t445 + t482;
         (
             [t86, t92, t93],
             [
@@ -6386,14 +6391,14 @@ impl ObstacleUnicycleExact {
                 t254,
                 t310,
                 t329,
-                t415,
-                t387,
-                t470,
+                t419,
+                t391,
+                t477,
                 t154,
                 t189,
                 t248,
-                t421,
-                t476,
+                t425,
+                t483,
             ],
         )
     }

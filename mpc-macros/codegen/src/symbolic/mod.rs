@@ -242,6 +242,22 @@ impl Graph {
                 if a == b {
                     return self.powi(a, 2);
                 }
+                // c1 (c2 x) = (c1 c2) x: a chain of constant factors (time steps, weights
+                // through the condensing) is one product.
+                for (c, other) in [(a, b), (b, a)] {
+                    if let (Some(c1), Node::Binary(Binary::Mul, p, q)) =
+                        (self.as_constant(c), self.node(other))
+                    {
+                        for (k, x) in [(p, q), (q, p)] {
+                            if let Some(c2) = self.as_constant(k)
+                                && (c1 * c2).is_normal()
+                            {
+                                let k = self.constant(c1 * c2);
+                                return self.binary(Binary::Mul, k, x);
+                            }
+                        }
+                    }
+                }
             }
             Binary::Div => {
                 if self.is(a, 0.0) {
