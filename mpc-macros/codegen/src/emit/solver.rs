@@ -525,6 +525,17 @@ fn array_name(model: &Model, k: usize) -> syn::Ident {
     model.arrays().nth(k).expect("validated array").0.clone()
 }
 
+/// The entries a penalty sums over at a stage: its array's in use, or one empty entry.
+fn penalty_entries(model: &Model, pf: &super::PenaltyFunction) -> TokenStream {
+    match &pf.array {
+        Some((k, _)) => {
+            let field = array_name(model, *k);
+            quote!(params.#field.as_slice().iter().map(|e| e.to_array()))
+        }
+        None => quote!(::core::iter::once([<T as ::mpc_runtime::Real>::ZERO; 0])),
+    }
+}
+
 fn limit_expr(l: &Limit) -> Option<TokenStream> {
     match *l {
         Limit::None => None,
@@ -664,13 +675,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
         let nh = na * (na + 1) / 2;
         penalty_fields.extend(quote!(#fh: [[T; #nh]; #np], #fg: [[T; #na]; #np],));
         penalty_init.extend(quote!(#fh: [[#zero; #nh]; #np], #fg: [[#zero; #na]; #np],));
-        let entries = match &pf.array {
-            Some((k, _)) => {
-                let field = array_name(model, *k);
-                quote!(params.#field.as_slice().iter().map(|e| e.to_array()))
-            }
-            None => quote!(::core::iter::once([#zero; 0])),
-        };
+        let entries = penalty_entries(model, pf);
         // The exact Hessian takes the penalty's own; Gauss-Newton its semidefinite part.
         let clip = (!layout.exact_hessian)
             .then(|| quote!(let hess = #rt::psd::clip_psd::<T, #na, #nh>(&hess);));
@@ -884,13 +889,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
         let fg = format_ident!("pen{}_g", j);
         let gname = format_ident!("penalty{}_gradient", j);
         let na = pf.args.len();
-        let entries = match &pf.array {
-            Some((k, _)) => {
-                let field = array_name(model, *k);
-                quote!(params.#field.as_slice().iter().map(|e| e.to_array()))
-            }
-            None => quote!(::core::iter::once([#zero; 0])),
-        };
+        let entries = penalty_entries(model, pf);
         adjoint_penalty_stage.extend(quote! {
             let mut g = [#zero; #na];
             for e in #entries {
