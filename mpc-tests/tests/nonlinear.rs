@@ -406,22 +406,23 @@ proptest! {
 /// sweeps for 3 x 3.
 #[test]
 fn semidefinite_parts_match_an_eigendecomposition() {
-    use mpc_runtime::psd::clip_psd;
+    use mpc_runtime::psd::floor_eigenvalues;
     use nalgebra::DMatrix;
-    fn expected(a: &DMatrix<f64>) -> DMatrix<f64> {
+    fn expected(a: &DMatrix<f64>, floor: f64) -> DMatrix<f64> {
         let eig = a.clone().symmetric_eigen();
         &eig.eigenvectors
-            * DMatrix::from_diagonal(&eig.eigenvalues.map(|l| l.max(0.0)))
+            * DMatrix::from_diagonal(&eig.eigenvalues.map(|l| l.max(floor)))
             * eig.eigenvectors.transpose()
     }
-    fn check<const N: usize, const L: usize>(values: &[f64]) -> f64 {
+    // `clip_psd` is the floor 0; the exact-Hessian SQP floors at a positive value.
+    fn check<const N: usize, const L: usize>(values: &[f64], floor: f64) -> f64 {
         let a = DMatrix::from_fn(N, N, |i, j| {
             let (i, j) = (i.max(j), i.min(j));
             values[i * (i + 1) / 2 + j]
         });
         let packed: [f64; L] = std::array::from_fn(|k| values[k]);
-        let got = clip_psd::<f64, N, L>(&packed);
-        let want = expected(&a);
+        let got = floor_eigenvalues::<f64, N, L>(&packed, floor);
+        let want = expected(&a, floor);
         let scale = 1.0 + a.abs().max();
         let mut k = 0;
         let mut worst = 0.0f64;
@@ -436,13 +437,25 @@ fn semidefinite_parts_match_an_eigendecomposition() {
     let mut runner = TestRunner::new(config::cases(2000));
     let value = prop_oneof![4 => -5.0..5.0f64, 1 => Just(0.0), 1 => -1e-6..1e-6f64];
     runner
-        .run(&prop::collection::vec(value, 6), |v| {
-            let (two, three) = (check::<2, 3>(&v), check::<3, 6>(&v));
-            prop_assert!(two <= 1e-12, "2 x 2 {v:?}: {two:e}");
-            prop_assert!(three <= 1e-12, "3 x 3 {v:?}: {three:e}");
-            Ok(())
-        })
+        .run(
+            &(
+                prop::collection::vec(value, 6),
+                prop_oneof![Just(0.0), 0.0..2.0f64],
+            ),
+            |(v, floor)| {
+                let (two, three) = (check::<2, 3>(&v, floor), check::<3, 6>(&v, floor));
+                prop_assert!(two <= 1e-12, "2 x 2 {v:?}, floor {floor}: {two:e}");
+                prop_assert!(three <= 1e-12, "3 x 3 {v:?}, floor {floor}: {three:e}");
+                Ok(())
+            },
+        )
         .unwrap();
+    // clip_psd is the floor at zero.
+    let packed = [1.0, 2.0, -1.0];
+    assert_eq!(
+        mpc_runtime::psd::clip_psd::<f64, 2, 3>(&packed),
+        floor_eigenvalues::<f64, 2, 3>(&packed, 0.0)
+    );
 }
 
 /// The Hessian `check` compares: the QP's move block against central differences of the
