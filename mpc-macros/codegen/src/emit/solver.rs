@@ -760,38 +760,59 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
     }
 
     // The objective of the moves, the model simulated: what the SQP's line search
-    // decreases and what the QP models at its linearisation point.
+    // decreases and what the QP models at its linearisation point; beside each term, its
+    // derivative in the observed quantities (`dy`, for the adjoint gradient).
     let mut stage_cost = TokenStream::new();
-    let term_cost = |t: &crate::condense::Term| {
+    let mut adjoint_cost = TokenStream::new();
+    let term = |t: &crate::condense::Term| {
         let (o, c) = (t.observed, t.column);
-        let w = constant(&quote!(T), t.weight);
-        quote! {
-            let e = obs[#o] - reference.track[k][#c];
-            cost += #w * e * e;
-        }
+        let (w, w2) = (
+            constant(&quote!(T), t.weight),
+            constant(&quote!(T), 2.0 * t.weight),
+        );
+        (
+            quote! {
+                let e = obs[#o] - reference.track[k][#c];
+                cost += #w * e * e;
+            },
+            quote!(dy[#o] += #w2 * (obs[#o] - reference.track[k][#c]);),
+        )
     };
     for t in &layout.track {
-        stage_cost.extend(term_cost(t));
+        let (value, derivative) = term(t);
+        stage_cost.extend(value);
+        adjoint_cost.extend(derivative);
     }
-    let terminal_cost: TokenStream = layout.terminal.iter().map(term_cost).collect();
+    let (terminal_cost, terminal_grad): (TokenStream, TokenStream) =
+        layout.terminal.iter().map(term).unzip();
     for side in &layout.soft {
         let o = side.observed;
         let Some(limit) = limit_expr(&side.limit) else {
             continue;
         };
-        let viol = if side.upper {
-            quote!(obs[#o] - #limit)
+        let (viol, sign) = if side.upper {
+            (quote!(obs[#o] - #limit), quote!(<T as #real>::ONE))
         } else {
-            quote!(#limit - obs[#o])
+            (quote!(#limit - obs[#o]), quote!(-<T as #real>::ONE))
         };
         let (w, rho) = (
             constant(&quote!(T), side.weight),
             constant(&quote!(T), side.weight * mpc_runtime::mpc::SOFT_L2_PER_L1),
         );
+        let rho2 = constant(
+            &quote!(T),
+            2.0 * side.weight * mpc_runtime::mpc::SOFT_L2_PER_L1,
+        );
         stage_cost.extend(quote! {
             let v = #viol;
             if v > #zero {
                 cost += #w * v + #rho * v * v;
+            }
+        });
+        adjoint_cost.extend(quote! {
+            let v = #viol;
+            if v > #zero {
+                dy[#o] += #sign * (#w + #rho2 * v);
             }
         });
     }
@@ -849,40 +870,6 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
         let row = (0..ns).map(|i| entry_expr(&f.observe_jacobian.0[o * ns + i], &obs_jac_at));
         quote!([ #( #row ),* ])
     });
-    let mut adjoint_cost = TokenStream::new();
-    let term_grad = |t: &crate::condense::Term| {
-        let (o, c) = (t.observed, t.column);
-        let w2 = constant(&quote!(T), 2.0 * t.weight);
-        quote!(dy[#o] += #w2 * (obs[#o] - reference.track[k][#c]);)
-    };
-    for t in &layout.track {
-        adjoint_cost.extend(term_grad(t));
-    }
-    let terminal_grad: TokenStream = layout.terminal.iter().map(term_grad).collect();
-    for side in &layout.soft {
-        let o = side.observed;
-        let Some(limit) = limit_expr(&side.limit) else {
-            continue;
-        };
-        let (viol, sign) = if side.upper {
-            (quote!(obs[#o] - #limit), quote!(<T as #real>::ONE))
-        } else {
-            (quote!(#limit - obs[#o]), quote!(-<T as #real>::ONE))
-        };
-        let (w, rho2) = (
-            constant(&quote!(T), side.weight),
-            constant(
-                &quote!(T),
-                2.0 * side.weight * mpc_runtime::mpc::SOFT_L2_PER_L1,
-            ),
-        );
-        adjoint_cost.extend(quote! {
-            let v = #viol;
-            if v > #zero {
-                dy[#o] += #sign * (#w + #rho2 * v);
-            }
-        });
-    }
     let mut adjoint_penalties = TokenStream::new();
     let mut adjoint_penalty_stage = TokenStream::new();
     for (j, pf) in f.penalties.iter().enumerate() {
