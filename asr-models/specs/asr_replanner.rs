@@ -4,7 +4,9 @@
 // `S_obs * v / (clearance^2 + zeta)` for every obstacle, v = u0^2, with the smoothed
 // clearance to each obstacle's circle (finite, pointing outward everywhere; the loop gives the
 // circumscribed circle grown by the robot's radius); the estimated water current (cx, cy)
-// carries the robot (0 in still water).
+// carries the robot (0 in still water). The solve starts from the previous moves as they
+// were: with two moves on fifteen stages the plan is not time-consistent, and the optimum
+// moves little between periods in its own shape (see `mpc_runtime::mpc::WarmStart`).
 mpc_macros::mpc! {
     /// The ASR's re-planner: bends the path around the obstacles.
     pub controller AsrReplanner {
@@ -30,6 +32,6 @@ mpc_macros::mpc! {
         constraints {
             -0.5 <= r <= 0.5;
         }
-        solver sqp(max_iter = 50, tol = 1e-8, hessian = exact);
+        solver sqp(max_iter = 50, tol = 1e-8, hessian = exact, warm_start = previous);
     }
 }

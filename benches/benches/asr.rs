@@ -7,8 +7,7 @@
 //!   witness's uncondensed Clarabel solve of the same step;
 //! - `replanner_step`: one `sqp` solve to its tolerance against the witness's SQP (Clarabel
 //!   sub-problems) and against OpEn's PANOC on the same single-shooting problem (the emitted
-//!   objective and gradient, the box on the moves), warm-started from the same shifted
-//!   moves;
+//!   objective and gradient, the box on the moves), warm-started from the same moves;
 //! - `two_layer_step`: a whole period of both layers with the hand-over.
 //!
 //! Each generated group writes the mean operation count of its solves beside criterion's
@@ -21,7 +20,8 @@ use asr_models::controllers::*;
 use asr_models::scenario::Scenario;
 use asr_models::two_layer::TwoLayer;
 use criterion::{Criterion, criterion_group, criterion_main};
-use mpc_runtime::reference::mpc::{StepData, shifted, solve as witness, sqp};
+use mpc_runtime::mpc::Model;
+use mpc_runtime::reference::mpc::{StepData, solve as witness, sqp, start};
 use mpc_tests::asr::{Period, record, replanner_data, tracker_data};
 use optimization_engine::Problem;
 use optimization_engine::constraints::Rectangle;
@@ -92,7 +92,7 @@ fn tracker_step(c: &mut Criterion) {
     g.finish();
 }
 
-/// The replayed re-planner solve `p` by PANOC from the shifted moves: its moves. `calls`
+/// The replayed re-planner solve `p` by PANOC from the generated solve's start: its moves. `calls`
 /// counts its objective and gradient evaluations.
 fn panoc(
     p: &Period,
@@ -124,9 +124,10 @@ fn panoc(
     let bounds = Rectangle::new(Some(&lo), Some(&hi));
     let problem = Problem::new(&bounds, gradient, cost);
     let mut optimizer = PANOCOptimizer::new(problem, cache).with_max_iter(2000);
-    // Warm start exactly as the generated solve: the previous moves shifted by one.
-    let last = r.previous_moves[1].r;
-    let mut u = [last, last];
+    // Warm start exactly as the generated solve's (its `WarmStart`).
+    let previous = r.previous_moves.map(|m| m.r);
+    let mut u: [f64; 2] =
+        std::array::from_fn(|j| previous[<AsrReplanner>::DESCRIPTION.warm_start.source(j, 2)]);
     let _ = optimizer.solve(&mut u);
     u
 }
@@ -204,7 +205,7 @@ fn replanner_step(c: &mut Criterion) {
         b.iter(|| {
             k = (k + 1) % data.len();
             let d = black_box(&data[k]);
-            sqp::<AsrReplanner>(d, &shifted(d), 50, 1e-8).moves[0][0]
+            sqp::<AsrReplanner>(d, &start::<AsrReplanner>(d), 50, 1e-8).moves[0][0]
         })
     });
     g.finish();

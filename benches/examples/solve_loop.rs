@@ -1,7 +1,8 @@
 //! Runs `count` closed-loop steps of one controller, for instruction counts under valgrind:
 //! `valgrind --tool=callgrind target/release/examples/solve_loop <controller> <count>`, with
 //! `<controller>` one of `unicycle`, `unicycle_looped`, `asr`, `asr_unrolled`, `replanner`
-//! (the ASR re-planner on scenario A's recorded solves, all of them). The difference
+//! (the ASR re-planner on the benchmark's recorded solves: 300 periods of scenario A, then
+//! 300 of B, replayed in order from their recorded warm starts). The difference
 //! between two counts divided by the difference in steps is the cost of one step, free of
 //! the machine's timing noise.
 
@@ -108,8 +109,10 @@ fn main() {
             &mut *Box::new(AsrTrackerUnrolled::new()),
         ),
         "replanner" => {
-            // The ASR re-planner's solves of scenario A's first periods, replayed.
-            let periods = mpc_tests::asr::record(&asr_models::scenario::Scenario::a(), 1300);
+            // The ASR re-planner's solves of the benchmark's periods, replayed.
+            use asr_models::scenario::Scenario;
+            let mut periods = mpc_tests::asr::record(&Scenario::a(), 300);
+            periods.extend(mpc_tests::asr::record(&Scenario::b(), 300));
             let mut c = asr_models::controllers::AsrReplanner::new();
             (0..count)
                 .map(|k| {

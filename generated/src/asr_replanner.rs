@@ -547,6 +547,7 @@ impl<T> ::mpc_runtime::mpc::Model for AsrReplanner<T> {
             max_iter: 50usize,
             tol: 0.00000001f64,
         },
+        warm_start: ::mpc_runtime::mpc::WarmStart::Previous,
     };
     fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
         let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
@@ -617,15 +618,16 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
         self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 2usize];
         self.solver.reset();
     }
-    /// The moves of the last successful solve (the next solve's nominal moves, shifted).
+    ///The moves of the last successful solve (the next solve starts from them, as they are).
     pub fn moves(&self) -> [AsrReplannerInput<T>; 2usize] {
         self.moves.map(AsrReplannerInput::from_array)
     }
-    /// Sets the moves the next solve starts from (shifted by one stage first).
+    ///Sets the moves the next solve starts from (as they are).
     pub fn set_moves(&mut self, moves: &[AsrReplannerInput<T>; 2usize]) {
         self.moves = moves.map(|m| m.to_array());
     }
-    /// The QP of the last linearisation (the tests compare it with the witness's).
+    /// The QP of the last linearisation (the tests compare it with the witness's); after
+    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
     pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 2usize, 0usize> {
         &self.qp
     }
@@ -2777,7 +2779,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
         }
         Ok((cost, grad))
     }
-    ///Solves one step: runs up to 50 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (the exact Hessian of the objective in the moves, the model's curvature carried by second-order sensitivities, its eigenvalues floored so the QP stays convex), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+    ///Solves one step: runs up to 50 SQP iterations from the previous moves as they were: each linearises along the current moves (the exact Hessian of the objective in the moves, the model's curvature carried by second-order sensitivities, its eigenvalues floored so the QP stays convex), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
     #[allow(clippy::all, unused_variables, unused_mut)]
     pub fn solve(
         &mut self,
@@ -2789,7 +2791,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
         Self::check(state, reference, params)?;
         let warm = self.solver.warm_start();
         for j in 0..2usize {
-            let src = (j + 1).min(1usize);
+            let src = ::mpc_runtime::mpc::WarmStart::Previous.source(j, 2usize);
             for i in 0..1usize {
                 self.ubar[j * 1usize + i] = self.moves[src][i];
             }
@@ -2805,6 +2807,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
         let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
         let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
         let mut converged = false;
+        let mut hessian_reused = false;
         loop {
             if true && iterations > 0 {
                 let z0 = self.nominal_point();
@@ -2882,13 +2885,23 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
                                 &self.y_bounds,
                                 &self.y_rows,
                             );
-                        if r <= <T as ::mpc_runtime::Scalar>::constant(0.00000001) {
+                        if r <= <T as ::mpc_runtime::Scalar>::constant(0.00000001)
+                            || !hessian_reused
+                        {
                             self.ubar = trial;
                             merit = f;
                             step_length = <T as ::mpc_runtime::Real>::ONE;
                             kkt = r;
-                            converged = true;
-                            break;
+                            if r <= <T as ::mpc_runtime::Scalar>::constant(0.00000001) {
+                                converged = true;
+                                break;
+                            }
+                            let hz = self.qp.hessian_times(&trial);
+                            for c in 0..2usize {
+                                self.qp.g[c] = grad[c] - hz[c];
+                            }
+                            hessian_reused = true;
+                            continue;
                         }
                     }
                 }
@@ -2924,6 +2937,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
                 self.solver.restore_warm_start(&warm);
                 return Err(SolveError::ModelNonFinite);
             }
+            hessian_reused = false;
         }
         let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
         {

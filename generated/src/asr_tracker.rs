@@ -4205,6 +4205,7 @@ impl<T> ::mpc_runtime::mpc::Model for AsrTracker<T> {
         penalties: &[],
         arrays: &[("obstacles", 8usize, &["x", "y", "radius"])],
         mode: ::mpc_runtime::mpc::Mode::Rti,
+        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
     };
     fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
         let x: [S; 5usize] = ::core::array::from_fn(|i| x[i]);
@@ -4306,15 +4307,16 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
         self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize];
         self.solver.reset();
     }
-    /// The moves of the last successful solve (the next solve's nominal moves, shifted).
+    ///The moves of the last successful solve (the next solve starts from them, shifted by one stage first).
     pub fn moves(&self) -> [AsrTrackerInput<T>; 2usize] {
         self.moves.map(AsrTrackerInput::from_array)
     }
-    /// Sets the moves the next solve starts from (shifted by one stage first).
+    ///Sets the moves the next solve starts from (shifted by one stage first).
     pub fn set_moves(&mut self, moves: &[AsrTrackerInput<T>; 2usize]) {
         self.moves = moves.map(|m| m.to_array());
     }
-    /// The QP of the last linearisation (the tests compare it with the witness's).
+    /// The QP of the last linearisation (the tests compare it with the witness's); after
+    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
     pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 88usize, 82usize> {
         &self.qp
     }
@@ -6850,7 +6852,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
         Self::check(state, reference, params)?;
         let warm = self.solver.warm_start();
         for j in 0..2usize {
-            let src = (j + 1).min(1usize);
+            let src = ::mpc_runtime::mpc::WarmStart::Shift.source(j, 2usize);
             for i in 0..4usize {
                 self.ubar[j * 4usize + i] = self.moves[src][i];
             }
@@ -11320,6 +11322,7 @@ impl<T> ::mpc_runtime::mpc::Model for AsrTrackerUnrolled<T> {
         penalties: &[],
         arrays: &[("obstacles", 8usize, &["x", "y", "radius"])],
         mode: ::mpc_runtime::mpc::Mode::Rti,
+        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
     };
     fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
         let x: [S; 5usize] = ::core::array::from_fn(|i| x[i]);
@@ -11458,15 +11461,16 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
         self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize];
         self.solver.reset();
     }
-    /// The moves of the last successful solve (the next solve's nominal moves, shifted).
+    ///The moves of the last successful solve (the next solve starts from them, shifted by one stage first).
     pub fn moves(&self) -> [AsrTrackerUnrolledInput<T>; 2usize] {
         self.moves.map(AsrTrackerUnrolledInput::from_array)
     }
-    /// Sets the moves the next solve starts from (shifted by one stage first).
+    ///Sets the moves the next solve starts from (shifted by one stage first).
     pub fn set_moves(&mut self, moves: &[AsrTrackerUnrolledInput<T>; 2usize]) {
         self.moves = moves.map(|m| m.to_array());
     }
-    /// The QP of the last linearisation (the tests compare it with the witness's).
+    /// The QP of the last linearisation (the tests compare it with the witness's); after
+    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
     pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 88usize, 82usize> {
         &self.qp
     }
@@ -22816,7 +22820,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
         Self::check(state, reference, params)?;
         let warm = self.solver.warm_start();
         for j in 0..2usize {
-            let src = (j + 1).min(1usize);
+            let src = ::mpc_runtime::mpc::WarmStart::Shift.source(j, 2usize);
             for i in 0..4usize {
                 self.ubar[j * 4usize + i] = self.moves[src][i];
             }

@@ -4294,6 +4294,7 @@ impl<T> ::mpc_runtime::mpc::Model for AsrTrackerRti<T> {
         penalties: &[],
         arrays: &[],
         mode: ::mpc_runtime::mpc::Mode::Rti,
+        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
     };
     fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
         let x: [S; 5usize] = ::core::array::from_fn(|i| x[i]);
@@ -4385,15 +4386,16 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
         self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize];
         self.solver.reset();
     }
-    /// The moves of the last successful solve (the next solve's nominal moves, shifted).
+    ///The moves of the last successful solve (the next solve starts from them, shifted by one stage first).
     pub fn moves(&self) -> [AsrTrackerRtiInput<T>; 2usize] {
         self.moves.map(AsrTrackerRtiInput::from_array)
     }
-    /// Sets the moves the next solve starts from (shifted by one stage first).
+    ///Sets the moves the next solve starts from (shifted by one stage first).
     pub fn set_moves(&mut self, moves: &[AsrTrackerRtiInput<T>; 2usize]) {
         self.moves = moves.map(|m| m.to_array());
     }
-    /// The QP of the last linearisation (the tests compare it with the witness's).
+    /// The QP of the last linearisation (the tests compare it with the witness's); after
+    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
     pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 88usize, 80usize> {
         &self.qp
     }
@@ -6851,7 +6853,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
         Self::check(state, reference, params)?;
         let warm = self.solver.warm_start();
         for j in 0..2usize {
-            let src = (j + 1).min(1usize);
+            let src = ::mpc_runtime::mpc::WarmStart::Shift.source(j, 2usize);
             for i in 0..4usize {
                 self.ubar[j * 4usize + i] = self.moves[src][i];
             }

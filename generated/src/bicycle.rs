@@ -832,6 +832,7 @@ impl<T> ::mpc_runtime::mpc::Model for Bicycle<T> {
         penalties: &[],
         arrays: &[],
         mode: ::mpc_runtime::mpc::Mode::Rti,
+        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
     };
     fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
         let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
@@ -896,15 +897,16 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Bicycle<T> {
         self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize];
         self.solver.reset();
     }
-    /// The moves of the last successful solve (the next solve's nominal moves, shifted).
+    ///The moves of the last successful solve (the next solve starts from them, shifted by one stage first).
     pub fn moves(&self) -> [BicycleInput<T>; 3usize] {
         self.moves.map(BicycleInput::from_array)
     }
-    /// Sets the moves the next solve starts from (shifted by one stage first).
+    ///Sets the moves the next solve starts from (shifted by one stage first).
     pub fn set_moves(&mut self, moves: &[BicycleInput<T>; 3usize]) {
         self.moves = moves.map(|m| m.to_array());
     }
-    /// The QP of the last linearisation (the tests compare it with the witness's).
+    /// The QP of the last linearisation (the tests compare it with the witness's); after
+    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
     pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 2usize> {
         &self.qp
     }
@@ -5078,7 +5080,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Bicycle<T> {
         Self::check(state, reference, params)?;
         let warm = self.solver.warm_start();
         for j in 0..3usize {
-            let src = (j + 1).min(2usize);
+            let src = ::mpc_runtime::mpc::WarmStart::Shift.source(j, 3usize);
             for i in 0..2usize {
                 self.ubar[j * 2usize + i] = self.moves[src][i];
             }

@@ -361,6 +361,7 @@ impl<T> ::mpc_runtime::mpc::Model for MassSpringDamper<T> {
         penalties: &[],
         arrays: &[],
         mode: ::mpc_runtime::mpc::Mode::Qp,
+        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
     };
     fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
         let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
@@ -5423,15 +5424,16 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
         self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 4usize];
         self.solver.reset();
     }
-    /// The moves of the last successful solve (the next solve's nominal moves, shifted).
+    ///The moves of the last successful solve.
     pub fn moves(&self) -> [MassSpringDamperInput<T>; 4usize] {
         self.moves.map(MassSpringDamperInput::from_array)
     }
-    /// Sets the moves the next solve starts from (shifted by one stage first).
+    ///Sets the moves (a linear model's solve does not start from them).
     pub fn set_moves(&mut self, moves: &[MassSpringDamperInput<T>; 4usize]) {
         self.moves = moves.map(|m| m.to_array());
     }
-    /// The QP of the last linearisation (the tests compare it with the witness's).
+    /// The QP of the last linearisation (the tests compare it with the witness's); after
+    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
     pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 64usize, 60usize> {
         &self.qp
     }
@@ -6861,7 +6863,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
         Self::check(state, reference, params)?;
         let warm = self.solver.warm_start();
         for j in 0..4usize {
-            let src = (j + 1).min(3usize);
+            let src = ::mpc_runtime::mpc::WarmStart::Shift.source(j, 4usize);
             for i in 0..1usize {
                 self.ubar[j * 1usize + i] = self.moves[src][i];
             }

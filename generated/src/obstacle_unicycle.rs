@@ -703,6 +703,7 @@ impl<T> ::mpc_runtime::mpc::Model for ObstacleUnicycle<T> {
             max_iter: 200usize,
             tol: 0.000000001f64,
         },
+        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
     };
     fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
         let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
@@ -773,15 +774,16 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
         self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize];
         self.solver.reset();
     }
-    /// The moves of the last successful solve (the next solve's nominal moves, shifted).
+    ///The moves of the last successful solve (the next solve starts from them, shifted by one stage first).
     pub fn moves(&self) -> [ObstacleUnicycleInput<T>; 3usize] {
         self.moves.map(ObstacleUnicycleInput::from_array)
     }
-    /// Sets the moves the next solve starts from (shifted by one stage first).
+    ///Sets the moves the next solve starts from (shifted by one stage first).
     pub fn set_moves(&mut self, moves: &[ObstacleUnicycleInput<T>; 3usize]) {
         self.moves = moves.map(|m| m.to_array());
     }
-    /// The QP of the last linearisation (the tests compare it with the witness's).
+    /// The QP of the last linearisation (the tests compare it with the witness's); after
+    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
     pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize> {
         &self.qp
     }
@@ -5309,7 +5311,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
         Self::check(state, reference, params)?;
         let warm = self.solver.warm_start();
         for j in 0..3usize {
-            let src = (j + 1).min(2usize);
+            let src = ::mpc_runtime::mpc::WarmStart::Shift.source(j, 3usize);
             for i in 0..2usize {
                 self.ubar[j * 2usize + i] = self.moves[src][i];
             }
@@ -5325,6 +5327,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
         let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
         let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
         let mut converged = false;
+        let mut hessian_reused = false;
         loop {
             if true && iterations > 0 {
                 let z0 = self.nominal_point();
@@ -5404,13 +5407,23 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
                                 &self.y_bounds,
                                 &self.y_rows,
                             );
-                        if r <= <T as ::mpc_runtime::Scalar>::constant(0.000000001) {
+                        if r <= <T as ::mpc_runtime::Scalar>::constant(0.000000001)
+                            || !hessian_reused
+                        {
                             self.ubar = trial;
                             merit = f;
                             step_length = <T as ::mpc_runtime::Real>::ONE;
                             kkt = r;
-                            converged = true;
-                            break;
+                            if r <= <T as ::mpc_runtime::Scalar>::constant(0.000000001) {
+                                converged = true;
+                                break;
+                            }
+                            let hz = self.qp.hessian_times(&trial);
+                            for c in 0..6usize {
+                                self.qp.g[c] = grad[c] - hz[c];
+                            }
+                            hessian_reused = true;
+                            continue;
                         }
                     }
                 }
@@ -5446,6 +5459,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
                 self.solver.restore_warm_start(&warm);
                 return Err(SolveError::ModelNonFinite);
             }
+            hessian_reused = false;
         }
         let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
         {
@@ -6463,6 +6477,7 @@ impl<T> ::mpc_runtime::mpc::Model for ObstacleUnicycleExact<T> {
             max_iter: 200usize,
             tol: 0.000000001f64,
         },
+        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
     };
     fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
         let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
@@ -6538,15 +6553,16 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
         self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize];
         self.solver.reset();
     }
-    /// The moves of the last successful solve (the next solve's nominal moves, shifted).
+    ///The moves of the last successful solve (the next solve starts from them, shifted by one stage first).
     pub fn moves(&self) -> [ObstacleUnicycleExactInput<T>; 3usize] {
         self.moves.map(ObstacleUnicycleExactInput::from_array)
     }
-    /// Sets the moves the next solve starts from (shifted by one stage first).
+    ///Sets the moves the next solve starts from (shifted by one stage first).
     pub fn set_moves(&mut self, moves: &[ObstacleUnicycleExactInput<T>; 3usize]) {
         self.moves = moves.map(|m| m.to_array());
     }
-    /// The QP of the last linearisation (the tests compare it with the witness's).
+    /// The QP of the last linearisation (the tests compare it with the witness's); after
+    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
     pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize> {
         &self.qp
     }
@@ -9170,7 +9186,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
         Self::check(state, reference, params)?;
         let warm = self.solver.warm_start();
         for j in 0..3usize {
-            let src = (j + 1).min(2usize);
+            let src = ::mpc_runtime::mpc::WarmStart::Shift.source(j, 3usize);
             for i in 0..2usize {
                 self.ubar[j * 2usize + i] = self.moves[src][i];
             }
@@ -9186,6 +9202,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
         let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
         let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
         let mut converged = false;
+        let mut hessian_reused = false;
         loop {
             if true && iterations > 0 {
                 let z0 = self.nominal_point();
@@ -9265,13 +9282,23 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
                                 &self.y_bounds,
                                 &self.y_rows,
                             );
-                        if r <= <T as ::mpc_runtime::Scalar>::constant(0.000000001) {
+                        if r <= <T as ::mpc_runtime::Scalar>::constant(0.000000001)
+                            || !hessian_reused
+                        {
                             self.ubar = trial;
                             merit = f;
                             step_length = <T as ::mpc_runtime::Real>::ONE;
                             kkt = r;
-                            converged = true;
-                            break;
+                            if r <= <T as ::mpc_runtime::Scalar>::constant(0.000000001) {
+                                converged = true;
+                                break;
+                            }
+                            let hz = self.qp.hessian_times(&trial);
+                            for c in 0..6usize {
+                                self.qp.g[c] = grad[c] - hz[c];
+                            }
+                            hessian_reused = true;
+                            continue;
                         }
                     }
                 }
@@ -9307,6 +9334,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
                 self.solver.restore_warm_start(&warm);
                 return Err(SolveError::ModelNonFinite);
             }
+            hessian_reused = false;
         }
         let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
         {

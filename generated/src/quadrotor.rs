@@ -1162,6 +1162,7 @@ impl<T> ::mpc_runtime::mpc::Model for Quadrotor<T> {
         penalties: &[],
         arrays: &[],
         mode: ::mpc_runtime::mpc::Mode::Rti,
+        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
     };
     fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
         let x: [S; 6usize] = ::core::array::from_fn(|i| x[i]);
@@ -1239,15 +1240,16 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
         self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize];
         self.solver.reset();
     }
-    /// The moves of the last successful solve (the next solve's nominal moves, shifted).
+    ///The moves of the last successful solve (the next solve starts from them, shifted by one stage first).
     pub fn moves(&self) -> [QuadrotorInput<T>; 3usize] {
         self.moves.map(QuadrotorInput::from_array)
     }
-    /// Sets the moves the next solve starts from (shifted by one stage first).
+    ///Sets the moves the next solve starts from (shifted by one stage first).
     pub fn set_moves(&mut self, moves: &[QuadrotorInput<T>; 3usize]) {
         self.moves = moves.map(|m| m.to_array());
     }
-    /// The QP of the last linearisation (the tests compare it with the witness's).
+    /// The QP of the last linearisation (the tests compare it with the witness's); after
+    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
     pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 46usize, 40usize> {
         &self.qp
     }
@@ -3347,7 +3349,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
         Self::check(state, reference, params)?;
         let warm = self.solver.warm_start();
         for j in 0..3usize {
-            let src = (j + 1).min(2usize);
+            let src = ::mpc_runtime::mpc::WarmStart::Shift.source(j, 3usize);
             for i in 0..2usize {
                 self.ubar[j * 2usize + i] = self.moves[src][i];
             }

@@ -338,6 +338,7 @@ impl<T> ::mpc_runtime::mpc::Model for RateLimited<T> {
         penalties: &[],
         arrays: &[],
         mode: ::mpc_runtime::mpc::Mode::Qp,
+        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
     };
     fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
         let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
@@ -678,15 +679,16 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
         self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 4usize];
         self.solver.reset();
     }
-    /// The moves of the last successful solve (the next solve's nominal moves, shifted).
+    ///The moves of the last successful solve.
     pub fn moves(&self) -> [RateLimitedInput<T>; 4usize] {
         self.moves.map(RateLimitedInput::from_array)
     }
-    /// Sets the moves the next solve starts from (shifted by one stage first).
+    ///Sets the moves (a linear model's solve does not start from them).
     pub fn set_moves(&mut self, moves: &[RateLimitedInput<T>; 4usize]) {
         self.moves = moves.map(|m| m.to_array());
     }
-    /// The QP of the last linearisation (the tests compare it with the witness's).
+    /// The QP of the last linearisation (the tests compare it with the witness's); after
+    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
     pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 8usize, 6usize> {
         &self.qp
     }
@@ -1745,7 +1747,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
         Self::check(state, reference, params)?;
         let warm = self.solver.warm_start();
         for j in 0..4usize {
-            let src = (j + 1).min(3usize);
+            let src = ::mpc_runtime::mpc::WarmStart::Shift.source(j, 4usize);
             for i in 0..2usize {
                 self.ubar[j * 2usize + i] = self.moves[src][i];
             }

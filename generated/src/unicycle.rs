@@ -536,6 +536,7 @@ impl<T> ::mpc_runtime::mpc::Model for Unicycle<T> {
         penalties: &[],
         arrays: &[],
         mode: ::mpc_runtime::mpc::Mode::Ltv,
+        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
     };
     fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
         let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
@@ -594,15 +595,16 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
         self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize];
         self.solver.reset();
     }
-    /// The moves of the last successful solve (the next solve's nominal moves, shifted).
+    ///The moves of the last successful solve (the next solve starts from them, shifted by one stage first).
     pub fn moves(&self) -> [UnicycleInput<T>; 3usize] {
         self.moves.map(UnicycleInput::from_array)
     }
-    /// Sets the moves the next solve starts from (shifted by one stage first).
+    ///Sets the moves the next solve starts from (shifted by one stage first).
     pub fn set_moves(&mut self, moves: &[UnicycleInput<T>; 3usize]) {
         self.moves = moves.map(|m| m.to_array());
     }
-    /// The QP of the last linearisation (the tests compare it with the witness's).
+    /// The QP of the last linearisation (the tests compare it with the witness's); after
+    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
     pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize> {
         &self.qp
     }
@@ -3499,7 +3501,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
         Self::check(state, reference, params)?;
         let warm = self.solver.warm_start();
         for j in 0..3usize {
-            let src = (j + 1).min(2usize);
+            let src = ::mpc_runtime::mpc::WarmStart::Shift.source(j, 3usize);
             for i in 0..2usize {
                 self.ubar[j * 2usize + i] = self.moves[src][i];
             }
@@ -4267,6 +4269,7 @@ impl<T> ::mpc_runtime::mpc::Model for UnicycleLooped<T> {
         penalties: &[],
         arrays: &[],
         mode: ::mpc_runtime::mpc::Mode::Ltv,
+        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
     };
     fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
         let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
@@ -4328,15 +4331,16 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
         self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize];
         self.solver.reset();
     }
-    /// The moves of the last successful solve (the next solve's nominal moves, shifted).
+    ///The moves of the last successful solve (the next solve starts from them, shifted by one stage first).
     pub fn moves(&self) -> [UnicycleLoopedInput<T>; 3usize] {
         self.moves.map(UnicycleLoopedInput::from_array)
     }
-    /// Sets the moves the next solve starts from (shifted by one stage first).
+    ///Sets the moves the next solve starts from (shifted by one stage first).
     pub fn set_moves(&mut self, moves: &[UnicycleLoopedInput<T>; 3usize]) {
         self.moves = moves.map(|m| m.to_array());
     }
-    /// The QP of the last linearisation (the tests compare it with the witness's).
+    /// The QP of the last linearisation (the tests compare it with the witness's); after
+    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
     pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize> {
         &self.qp
     }
@@ -5676,7 +5680,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
         Self::check(state, reference, params)?;
         let warm = self.solver.warm_start();
         for j in 0..3usize {
-            let src = (j + 1).min(2usize);
+            let src = ::mpc_runtime::mpc::WarmStart::Shift.source(j, 3usize);
             for i in 0..2usize {
                 self.ubar[j * 2usize + i] = self.moves[src][i];
             }

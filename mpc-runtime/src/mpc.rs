@@ -19,7 +19,8 @@
 //! side (lower, then upper, where the side exists), then stage `k = 1..Np`. A linear model
 //! (mode `qp`) is solved exactly; a nonlinear one (mode `ltv`) is linearised once per call
 //! along the trajectory simulated from the current state with the previous moves shifted by
-//! one stage (`[u0, u1, .., u_{Nc-1}]` becomes `[u1, .., u_{Nc-1}, u_{Nc-1}]`).
+//! one stage (`[u0, u1, .., u_{Nc-1}]` becomes `[u1, .., u_{Nc-1}, u_{Nc-1}]`), or as they
+//! were ([`WarmStart`]).
 
 use crate::qp::QpStatus;
 
@@ -166,12 +167,40 @@ pub struct Bound {
 /// A weighted tracking term: quantity and weight.
 pub type Weighted = (Quantity, f64);
 
+/// Where a solve of a nonlinear model starts (its nominal moves: the linearisation point of
+/// modes `ltv` and `rti`, the first iterate of `sqp`) from the previous solve's moves.
+///
+/// Shifting suits a horizon whose moves each cover one stage: the previous plan's tail is
+/// the new plan's head. A blocked horizon (`control` well below `prediction`, the last move
+/// held to the end) is not time-consistent: its first move is a one-stage correction and its
+/// last the long-run rate, and the optimum moves little between calls in that shape. On the
+/// ASR re-planner (`control = 2`, `prediction = 15`), the benchmark's 600 solves land on
+/// average 0.0073 rad/s (sum over both moves) from the previous moves as they were, and
+/// 0.17 rad/s from them shifted.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WarmStart {
+    /// The previous moves shifted by one stage, the last held (the default).
+    Shift,
+    /// The previous moves as they were.
+    Previous,
+}
+
+impl WarmStart {
+    /// The index of the previous move that move `j` of `control` starts from.
+    pub fn source(self, j: usize, control: usize) -> usize {
+        match self {
+            WarmStart::Shift => (j + 1).min(control - 1),
+            WarmStart::Previous => j,
+        }
+    }
+}
+
 /// The solver mode.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Mode {
     /// One QP, for a linear model.
     Qp,
-    /// One QP linearised along the shifted previous solution.
+    /// One QP linearised along the previous solution (shifted, by default).
     Ltv,
     /// One real-time iteration per call.
     Rti,
@@ -221,6 +250,8 @@ pub struct Description {
     pub arrays: &'static [(&'static str, usize, &'static [&'static str])],
     /// The solver mode.
     pub mode: Mode,
+    /// Where a nonlinear model's solve starts from the previous moves.
+    pub warm_start: WarmStart,
 }
 
 impl Description {

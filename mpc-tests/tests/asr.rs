@@ -328,12 +328,13 @@ fn scenario_a_solves_are_the_witness_solves() {
     use asr_models::scenario::Scenario;
     use asr_models::two_layer::run_with;
     use mpc_runtime::mpc::Status;
-    use mpc_runtime::reference::mpc::{condensed, kkt_residual, shifted, solve as witness};
+    use mpc_runtime::reference::mpc::{condensed, kkt_residual, solve as witness, start};
     use mpc_runtime::reference::qp::ReferenceStatus;
     use mpc_tests::asr::{replanner_data, tracker_data};
 
     let (mut periods, mut worst_kkt, mut worst_qp, mut worst_z) = (0, 0.0f64, 0.0f64, 0.0f64);
     let mut worst_projection = 0.0f64;
+    let mut again = AsrReplanner::new();
     let result = run_with(&Scenario::a(), &mut |k, layers| {
         let r = layers.last_replan.as_ref().expect("the re-planner ran");
         assert_eq!(r.step.status, Status::Converged, "period {k}: re-planner");
@@ -341,10 +342,24 @@ fn scenario_a_solves_are_the_witness_solves() {
         let kkt = kkt_residual::<AsrReplanner>(&replanner_data(r), &moves);
         assert!(kkt <= 1e-8, "period {k}: witness KKT residual {kkt:e}");
         worst_kkt = worst_kkt.max(kkt);
+        // Its warm start is the previous moves as they were: the same solve started from its
+        // own answer stays there, in one QP.
+        again.set_moves(&r.step.moves);
+        let same = again
+            .solve(&r.state, &r.reference, &r.params)
+            .expect("the re-solve runs");
+        let moved = (0..2).fold(0.0f64, |m, j| {
+            m.max((same.moves[j].r - r.step.moves[j].r).abs())
+        });
+        assert!(
+            same.iterations == 1 && moved <= 1e-7,
+            "period {k}: re-solved from its answer in {} iterations, moved {moved:e}",
+            same.iterations
+        );
 
         let t = layers.last_track.as_ref().expect("the tracker ran");
         let data = tracker_data(t);
-        let view = condensed::<AsrTrackerRti>(&data, &shifted(&data));
+        let view = condensed::<AsrTrackerRti>(&data, &start::<AsrTrackerRti>(&data));
         let qp = layers.tracker().qp();
         let flat = |m: &Vec<Vec<f64>>| m.iter().flatten().copied().collect::<Vec<f64>>();
         let gap = relative_gap(qp.h.as_flattened(), &flat(&view.h))

@@ -9,7 +9,7 @@ use mpc_generated::bicycle::*;
 use mpc_generated::obstacle_unicycle::*;
 use mpc_generated::soft_circle::*;
 use mpc_runtime::mpc::{Controller, Model, Status};
-use mpc_runtime::reference::mpc::{kkt_residual, objective, shifted, sqp};
+use mpc_runtime::reference::mpc::{kkt_residual, objective, sqp, start};
 use proptest::prelude::*;
 use proptest::test_runner::TestRunner;
 
@@ -162,7 +162,7 @@ pub(crate) fn sqp_agree<M: Model + Controller<f64>>(
         let moved = relative_gap(&flat, &z[..nu * nc]);
         // Started where the generated one started, it finds the same objective (or another
         // local minimum, counted).
-        let cold = sqp::<M>(&data, &shifted(&data), 100, 1e-11);
+        let cold = sqp::<M>(&data, &start::<M>(&data), 100, 1e-11);
         let mut t = tally.borrow_mut();
         t.cases += 1;
         t.active += usize::from(active(&case, &z));
@@ -355,7 +355,7 @@ proptest! {
     fn bicycle_rti_qp_equals_the_witness_qp(case in bicycle_cases()) {
         let mut c = Bicycle::new();
         solve_outcome(&mut c, &case).unwrap();
-        let view = mpc_runtime::reference::mpc::condensed::<Bicycle>(&case.data(), &shifted(&case.data()));
+        let view = mpc_runtime::reference::mpc::condensed::<Bicycle>(&case.data(), &start::<Bicycle>(&case.data()));
         let qp = c.qp();
         let flat = |m: &Vec<Vec<f64>>| m.iter().flatten().copied().collect::<Vec<f64>>();
         prop_assert!(relative_gap(qp.h.as_flattened(), &flat(&view.h)) <= 1e-9, "H\n{:?}\n{:?}", qp.h, view.h);

@@ -30,7 +30,7 @@ pub struct StepData {
     pub previous_input: Vec<f64>,
     /// Scalar run-time parameters.
     pub params: Vec<f64>,
-    /// The previous solution's moves (the linearisation point, after the shift).
+    /// The previous solution's moves (the nominal moves are taken from them by [`start`]).
     pub previous_moves: Vec<Vec<f64>>,
     /// The run-time arrays' entries in use: per array, per entry, its fields.
     pub arrays: Vec<Vec<Vec<f64>>>,
@@ -140,19 +140,20 @@ fn linearize<M: Model>(
     (next, a, b)
 }
 
-/// The previous moves shifted by one stage, the last held: the one-iteration modes'
-/// linearisation point and the SQP's start.
-pub fn shifted(data: &StepData) -> Vec<Vec<f64>> {
+/// The nominal moves of controller `M`'s step: the previous moves as its
+/// [`WarmStart`](crate::mpc::WarmStart) takes them (shifted by one stage, the last held, by
+/// default): the one-iteration modes' linearisation point and the SQP's start.
+pub fn start<M: Model>(data: &StepData) -> Vec<Vec<f64>> {
     let nc = data.previous_moves.len();
     (0..nc)
-        .map(|j| data.previous_moves[(j + 1).min(nc - 1)].clone())
+        .map(|j| data.previous_moves[M::DESCRIPTION.warm_start.source(j, nc)].clone())
         .collect()
 }
 
-/// Builds and solves one step of controller `M`'s problem, linearised along the previous
-/// moves shifted by one stage (what modes `qp`, `ltv` and `rti` solve).
+/// Builds and solves one step of controller `M`'s problem, linearised along its nominal
+/// moves ([`start`]: what modes `qp`, `ltv` and `rti` solve).
 pub fn solve<M: Model>(data: &StepData) -> StepSolution {
-    solve_at::<M>(data, &shifted(data))
+    solve_at::<M>(data, &start::<M>(data))
 }
 
 /// The step's uncondensed QP linearised along `moves` (one per move), solved by Clarabel.

@@ -10,7 +10,7 @@ use proc_macro2::TokenStream;
 use quote::{format_ident, quote};
 
 use crate::condense::{Jacobians, Layout, classify};
-use crate::model::{Discretization, Limit, Lowered, Mode, Model, Quantity};
+use crate::model::{Discretization, Limit, Lowered, Mode, Model, Quantity, WarmStart};
 use code::straight_line;
 
 pub use code::StraightLine;
@@ -488,6 +488,7 @@ fn description(model: &Model, layout: &Layout) -> TokenStream {
         Mode::Rti => quote!(#rt::Mode::Rti),
         Mode::Sqp { max_iter, tol } => quote!(#rt::Mode::Sqp { max_iter: #max_iter, tol: #tol }),
     };
+    let warm_start = warm_start(model);
     let (states, inputs) = (strings(&model.states), strings(&model.inputs));
     let (params, outputs) = (strings(&scalars), strings(&outputs));
     let (track, terminal) = (weighted(&model.cost.track), weighted(&model.cost.terminal));
@@ -519,7 +520,16 @@ fn description(model: &Model, layout: &Layout) -> TokenStream {
             penalties: &[ #( #penalties ),* ],
             arrays: &[ #( #arrays ),* ],
             mode: #mode,
+            warm_start: #warm_start,
         }
+    }
+}
+
+/// The runtime's [`WarmStart`] of `model`, as a path.
+pub(crate) fn warm_start(model: &Model) -> TokenStream {
+    match model.warm_start {
+        WarmStart::Shift => quote!(::mpc_runtime::mpc::WarmStart::Shift),
+        WarmStart::Previous => quote!(::mpc_runtime::mpc::WarmStart::Previous),
     }
 }
 

@@ -11,7 +11,7 @@ use quote::{format_ident, quote};
 use super::code::{constant, straight_line};
 use super::{ModelFunctions, type_name};
 use crate::condense::{Condenser, Entry, Layout, Running, SoftRow, StageInputs, lower_index};
-use crate::model::{Limit, Mode, Model};
+use crate::model::{Limit, Mode, Model, WarmStart};
 use crate::symbolic::Id;
 
 /// The instance size up to which the condensing is unrolled unless `unroll` says otherwise;
@@ -948,28 +948,78 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 if let Ok((f, grad)) = self.value_and_gradient(state, &to_moves(&trial), reference, params) {
                     if enough(f, <T as #real>::ONE) {
                         let r = self.kkt_residual_with(&grad, &trial, &self.y_bounds, &self.y_rows);
-                        if r <= #tol {
+                        if r <= #tol || !hessian_reused {
                             self.ubar = trial;
                             merit = f;
                             step_length = <T as #real>::ONE;
                             kkt = r;
-                            converged = true;
-                            break;
+                            if r <= #tol {
+                                converged = true;
+                                break;
+                            }
+                            // Not optimal yet, but the step was short: the next QP keeps this
+                            // Hessian and takes the gradient here, a gradient pass instead of
+                            // a linearisation (once per linearisation: the Newton step on a
+                            // Hessian one short step old converges nearly as fast).
+                            let hz = self.qp.hessian_times(&trial);
+                            for c in 0..#nuc {
+                                self.qp.g[c] = grad[c] - hz[c];
+                            }
+                            hessian_reused = true;
+                            continue;
                         }
                     }
                 }
             }
         }
     });
+    // Only the gradient-first check reuses a Hessian.
+    let (reuse_declare, reuse_reset) = if gradient_first.is_some() {
+        (
+            quote! {
+                // Whether the QP's Hessian has already served a step since its linearisation.
+                let mut hessian_reused = false;
+            },
+            quote!(hessian_reused = false;),
+        )
+    } else {
+        (TokenStream::new(), TokenStream::new())
+    };
     let tol = constant(&quote!(T), tol);
+    let warm_start = super::warm_start(model);
+    let (nominal, taken) = match model.warm_start {
+        WarmStart::Shift => (
+            "the previous moves shifted by one stage",
+            "shifted by one stage first",
+        ),
+        WarmStart::Previous => ("the previous moves as they were", "as they are"),
+    };
+    let (moves_doc, set_moves_doc) = if model.mode == Mode::Qp {
+        (
+            "The moves of the last successful solve.".to_string(),
+            "Sets the moves (a linear model's solve does not start from them).".to_string(),
+        )
+    } else {
+        (
+            format!(
+                "The moves of the last successful solve (the next solve starts from them, {taken})."
+            ),
+            format!("Sets the moves the next solve starts from ({taken})."),
+        )
+    };
     let how = match model.mode {
         Mode::Qp => "solves the QP of the linear model exactly".to_string(),
-        Mode::Ltv | Mode::Rti => "linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration)".to_string(),
-        Mode::Sqp { max_iter, .. } => format!("runs up to {max_iter} SQP iterations from the previous moves shifted by one stage: each linearises along the current moves ({}), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance", if layout.exact_hessian {
-            "the exact Hessian of the objective in the moves, the model's curvature carried by second-order sensitivities, its eigenvalues floored so the QP stays convex"
-        } else {
-            "Gauss-Newton Hessian for the squares, clipped Hessians for the penalties"
-        }),
+        Mode::Ltv | Mode::Rti => format!(
+            "linearises the model along the trajectory simulated under {nominal}, condenses and solves one QP, and takes its answer (one real-time iteration)"
+        ),
+        Mode::Sqp { max_iter, .. } => format!(
+            "runs up to {max_iter} SQP iterations from {nominal}: each linearises along the current moves ({}), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance",
+            if layout.exact_hessian {
+                "the exact Hessian of the objective in the moves, the model's curvature carried by second-order sensitivities, its eigenvalues floored so the QP stays convex"
+            } else {
+                "Gauss-Newton Hessian for the squares, clipped Hessians for the penalties"
+            }
+        ),
     };
     let solve_doc = format!(
         "Solves one step: {how}. The condensing is {loop_note}; each QP starts warm from the \
@@ -1087,17 +1137,18 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 self.solver.reset();
             }
 
-            /// The moves of the last successful solve (the next solve's nominal moves, shifted).
+            #[doc = #moves_doc]
             pub fn moves(&self) -> [#input<T>; #nc] {
                 self.moves.map(#input::from_array)
             }
 
-            /// Sets the moves the next solve starts from (shifted by one stage first).
+            #[doc = #set_moves_doc]
             pub fn set_moves(&mut self, moves: &[#input<T>; #nc]) {
                 self.moves = moves.map(|m| m.to_array());
             }
 
-            /// The QP of the last linearisation (the tests compare it with the witness's).
+            /// The QP of the last linearisation (the tests compare it with the witness's); after
+            /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
             pub fn qp(&self) -> &#rt::qp::QpProblem<T, #n, #m> {
                 &self.qp
             }
@@ -1351,9 +1402,9 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 Self::check(state, reference, params)?;
                 // The warm start a failed step puts back.
                 let warm = self.solver.warm_start();
-                // Nominal moves: the previous ones shifted by a stage, the last held.
+                // Nominal moves: the previous ones, as the warm start takes them.
                 for j in 0..#nc {
-                    let src = (j + 1).min(#last_move);
+                    let src = #warm_start.source(j, #nc);
                     for i in 0..#nu {
                         self.ubar[j * #nu + i] = self.moves[src][i];
                     }
@@ -1369,6 +1420,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 let mut max_row_violation = #zero;
                 let mut kkt = #inf;
                 let mut converged = false;
+                #reuse_declare
                 loop {
                     if #line_search && iterations > 0 {
                         let z0 = self.nominal_point();
@@ -1450,6 +1502,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                         self.solver.restore_warm_start(&warm);
                         return Err(SolveError::ModelNonFinite);
                     }
+                    #reuse_reset
                 }
                 // Onto the hard bounds, which the QP holds to its tolerance (and an answer at
                 // its iteration cap may miss in its rows): so that every input is within its

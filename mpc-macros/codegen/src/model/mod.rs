@@ -12,7 +12,7 @@ use syn::{Attribute, Ident, Visibility};
 
 use crate::parse::{self, CostTerm, Equation, Expr, Operand, Section, Setting, Spec, Weights};
 
-pub use mpc_runtime::mpc::{Bound, Limit, Mode, Quantity};
+pub use mpc_runtime::mpc::{Bound, Limit, Mode, Quantity, WarmStart};
 
 /// Functions expressions may call, with their number of arguments.
 pub const FUNCTIONS: [(&str, usize); 11] = [
@@ -179,6 +179,9 @@ pub struct Model {
     /// moves (the dynamics' and outputs' curvature too), its eigenvalues floored, instead of
     /// the Gauss-Newton one.
     pub exact_hessian: bool,
+    /// `warm_start = shift | previous` (modes `ltv`, `rti`, `sqp`): where a solve's nominal
+    /// moves come from in the previous ones.
+    pub warm_start: WarmStart,
     /// Compile-time parameters, for name resolution.
     params: Vec<(Ident, f64)>,
 }
@@ -327,6 +330,7 @@ impl Model {
             mode_span: name_span,
             unroll: None,
             exact_hessian: false,
+            warm_start: WarmStart::Shift,
             params: params
                 .iter()
                 .map(|p| (p.name.clone(), p.value.value))
@@ -908,15 +912,29 @@ impl Model {
         let name = mode.to_string();
         self.mode_span = mode.span();
         self.mode = match name.as_str() {
-            "qp" | "ltv" | "rti" => {
+            "qp" => {
                 if let Some(o) = options.first() {
-                    errors.push(o.name.span(), format!("`{name}` takes no options"));
+                    let message = if o.name == "warm_start" {
+                        "`qp` takes no options: a linear model's QP does not depend on where its solve starts"
+                    } else {
+                        "`qp` takes no options"
+                    };
+                    errors.push(o.name.span(), message);
                 }
-                match name.as_str() {
-                    "qp" => Mode::Qp,
-                    "ltv" => Mode::Ltv,
-                    _ => Mode::Rti,
+                Mode::Qp
+            }
+            "ltv" | "rti" => {
+                for o in &options {
+                    if o.name == "warm_start" {
+                        self.set_warm_start(o, errors);
+                    } else {
+                        errors.push(
+                            o.name.span(),
+                            format!("unknown option `{}`: `{name}` takes `warm_start`", o.name),
+                        );
+                    }
                 }
+                if name == "ltv" { Mode::Ltv } else { Mode::Rti }
             }
             "sqp" => {
                 let (mut max_iter, mut tol) = (20, 1e-6);
@@ -924,6 +942,7 @@ impl Model {
                     let v = o.value.value;
                     let word = o.word.as_ref().map(|w| w.to_string());
                     match o.name.to_string().as_str() {
+                        "warm_start" => self.set_warm_start(o, errors),
                         "hessian" => match word.as_deref() {
                             Some("exact") => self.exact_hessian = true,
                             Some("gauss_newton") => self.exact_hessian = false,
@@ -944,7 +963,7 @@ impl Model {
                         other => errors.push(
                             o.name.span(),
                             format!(
-                                "unknown option `{other}`: `sqp` takes `max_iter`, `tol` and `hessian`"
+                                "unknown option `{other}`: `sqp` takes `max_iter`, `tol`, `hessian` and `warm_start`"
                             ),
                         ),
                     }
@@ -956,6 +975,14 @@ impl Model {
                 Mode::Qp
             }
         };
+    }
+
+    fn set_warm_start(&mut self, o: &Setting, errors: &mut Errors) {
+        match o.word.as_ref().map(|w| w.to_string()).as_deref() {
+            Some("shift") => self.warm_start = WarmStart::Shift,
+            Some("previous") => self.warm_start = WarmStart::Previous,
+            _ => errors.push(o.value.span, "`warm_start` is `shift` or `previous`"),
+        }
     }
 }
 

@@ -21,6 +21,7 @@
 //!             | "unroll" ( "always" | "never" ) ";"   (default: by the instance's size)
 //! runtime     = Ident [ "[" int "]" "{" names "}" ]       (a value, or an array of records)
 //! option      = Ident "=" number | "hessian" "=" ( "exact" | "gauss_newton" )   (sqp only)
+//!             | "warm_start" "=" ( "shift" | "previous" )                     (ltv, rti, sqp)
 //! term        = Ident [ "[" names "]" ] "weight" weights ";"   (track, terminal, input, ...)
 //!             | "penalty" [ "for" Ident "in" Ident ] ":" expr ";"
 //!                           (a stage penalty on x_1..x_Np, summed over an array's entries)
@@ -76,7 +77,8 @@ pub struct Setting {
     pub name: Ident,
     /// The number (NaN, where it was written, for a word).
     pub value: Number,
-    /// A word instead of a number (`hessian = exact`); only `hessian` takes one.
+    /// A word instead of a number (`hessian = exact`); only `hessian` and `warm_start` take
+    /// one.
     pub word: Option<Ident>,
 }
 
@@ -380,7 +382,7 @@ fn braced_names(input: ParseStream) -> syn::Result<Vec<Ident>> {
 fn parse_setting(input: ParseStream) -> syn::Result<Setting> {
     let name: Ident = input.parse()?;
     input.parse::<Token![=]>()?;
-    if name == "hessian" && input.peek(Ident) {
+    if (name == "hessian" || name == "warm_start") && input.peek(Ident) {
         let word: Ident = input.parse()?;
         return Ok(Setting {
             name,
