@@ -6,7 +6,7 @@ import pathlib
 import sys
 
 root = pathlib.Path(__file__).resolve().parent.parent / "target" / "criterion"
-ORDER = ["dense", "dense_warm", "dense_factored", "generated", "clarabel", "generic_clarabel", "osqp", "osqp_warm", "open"]
+ORDER = ["dense", "dense_warm", "dense_factored", "generated", "clarabel", "generic_clarabel", "osqp", "osqp_warm", "open", "open_shift"]
 
 
 def fmt(ns):

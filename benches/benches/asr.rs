@@ -7,7 +7,8 @@
 //!   witness's uncondensed Clarabel solve of the same step;
 //! - `replanner_step`: one `sqp` solve to its tolerance against the witness's SQP (Clarabel
 //!   sub-problems) and against OpEn's PANOC on the same single-shooting problem (the emitted
-//!   objective and gradient, the box on the moves), warm-started from the same moves;
+//!   objective and gradient, the box on the moves), warm-started from the same moves
+//!   (`open`) and from them shifted by one stage (`open_shift`);
 //! - `two_layer_step`: a whole period of both layers with the hand-over.
 //!
 //! Each generated group writes the mean operation count of its solves beside criterion's
@@ -20,19 +21,24 @@ use asr_models::controllers::*;
 use asr_models::scenario::Scenario;
 use asr_models::two_layer::TwoLayer;
 use criterion::{Criterion, criterion_group, criterion_main};
-use mpc_runtime::mpc::Model;
+use mpc_runtime::mpc::{Model, WarmStart};
 use mpc_runtime::reference::mpc::{StepData, solve as witness, sqp, start};
 use mpc_tests::asr::{Period, record, replanner_data, tracker_data};
 use optimization_engine::Problem;
 use optimization_engine::constraints::Rectangle;
+use optimization_engine::core::ExitStatus;
 use optimization_engine::panoc::{PANOCCache, PANOCOptimizer};
 
 /// Periods recorded per scenario (A, then B).
 const RECORDED: usize = 300;
 
 /// PANOC's tolerances on its fixed-point residual, loosest first: the benchmark uses the
-/// loosest with which every replayed solve lands within 1e-6 of the generated answer.
+/// loosest with which every replayed solve it converges on lands within 1e-6 of the
+/// generated answer.
 const PANOC_TOLERANCES: [f64; 6] = [1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10];
+
+/// PANOC's iteration cap.
+const PANOC_MAX_ITER: usize = 2000;
 
 fn periods() -> Vec<Period> {
     let mut v = record(&Scenario::a(), RECORDED);
@@ -92,14 +98,16 @@ fn tracker_step(c: &mut Criterion) {
     g.finish();
 }
 
-/// The replayed re-planner solve `p` by PANOC from the generated solve's start: its moves. `calls`
-/// counts its objective and gradient evaluations.
+/// The replayed re-planner solve `p` by PANOC from the previous moves as `start` takes them:
+/// its moves, and whether PANOC reports convergence. `calls` counts its objective and
+/// gradient evaluations.
 fn panoc(
     p: &Period,
+    start: WarmStart,
     gradient_of: &RefCell<AsrReplanner>,
     cache: &mut PANOCCache,
     calls: &Cell<[usize; 2]>,
-) -> [f64; 2] {
+) -> ([f64; 2], bool) {
     let r = &p.replan;
     let to_moves = |u: &[f64]| [[u[0]], [u[1]]];
     let cost = |u: &[f64], c: &mut f64| {
@@ -123,13 +131,63 @@ fn panoc(
     let (lo, hi) = ([-0.5; 2], [0.5; 2]);
     let bounds = Rectangle::new(Some(&lo), Some(&hi));
     let problem = Problem::new(&bounds, gradient, cost);
-    let mut optimizer = PANOCOptimizer::new(problem, cache).with_max_iter(2000);
-    // Warm start exactly as the generated solve's (its `WarmStart`).
+    let mut optimizer = PANOCOptimizer::new(problem, cache).with_max_iter(PANOC_MAX_ITER);
     let previous = r.previous_moves.map(|m| m.r);
-    let mut u: [f64; 2] =
-        std::array::from_fn(|j| previous[<AsrReplanner>::DESCRIPTION.warm_start.source(j, 2)]);
-    let _ = optimizer.solve(&mut u);
-    u
+    let mut u: [f64; 2] = std::array::from_fn(|j| previous[start.source(j, 2)]);
+    let converged = optimizer
+        .solve(&mut u)
+        .is_ok_and(|s| s.exit_status() == ExitStatus::Converged);
+    (u, converged)
+}
+
+/// PANOC from `start` on every period at the loosest tolerance with which each solve it
+/// reports converged lands within 1e-6 of the generated answer: that tolerance, and what
+/// the selection saw there (printed for the README).
+fn panoc_tolerance(
+    periods: &[Period],
+    start: WarmStart,
+    gradient_of: &RefCell<AsrReplanner>,
+    label: &str,
+) -> f64 {
+    let calls = Cell::new([0usize; 2]);
+    // Per solve: the distance to the generated answer, PANOC's verdict, its evaluations.
+    let run = |tolerance: f64| -> Vec<(f64, bool, usize)> {
+        let mut cache = PANOCCache::new(AsrReplanner::MOVES, tolerance, 5);
+        periods
+            .iter()
+            .map(|p| {
+                calls.set([0; 2]);
+                let (u, converged) = panoc(p, start, gradient_of, &mut cache, &calls);
+                let m = p.replan.step.moves;
+                let distance = (u[0] - m[0].r).abs().max((u[1] - m[1].r).abs());
+                (distance, converged, calls.get().iter().sum())
+            })
+            .collect()
+    };
+    let worst = |solves: &[(f64, bool, usize)]| {
+        solves
+            .iter()
+            .filter(|s| s.1)
+            .fold(0.0f64, |m, s| m.max(s.0))
+    };
+    let (tolerance, solves) = PANOC_TOLERANCES
+        .iter()
+        .map(|t| (*t, run(*t)))
+        .find(|(_, solves)| worst(solves) <= 1e-6)
+        .expect("PANOC reaches the generated optimum at some tolerance");
+    let mut evaluations: Vec<usize> = solves.iter().map(|s| s.2).collect();
+    evaluations.sort_unstable();
+    let n = solves.len();
+    eprintln!(
+        "replanner_step/{label}: PANOC at tolerance {tolerance:e}: worst distance to the generated answer {:.1e} over the solves it converged on, {} of {n} not converged in {PANOC_MAX_ITER} iterations; evaluations (objectives + gradients) per solve: mean {:.1}, median {}, 90th percentile {}, largest {}",
+        worst(&solves),
+        solves.iter().filter(|s| !s.1).count(),
+        evaluations.iter().sum::<usize>() as f64 / n as f64,
+        evaluations[n / 2],
+        evaluations[n * 9 / 10],
+        evaluations[n - 1],
+    );
+    tolerance
 }
 
 fn replanner_step(c: &mut Criterion) {
@@ -144,40 +202,22 @@ fn replanner_step(c: &mut Criterion) {
             .sum::<f64>()
             / n,
     );
-    let gradient_of = RefCell::new(AsrReplanner::new());
-    let calls = Cell::new([0usize; 2]);
-    // The loosest tolerance at which PANOC reaches the generated optimum on every solve.
-    let worst_at = |tolerance: f64| {
-        let mut cache = PANOCCache::new(AsrReplanner::MOVES, tolerance, 5);
-        periods
-            .iter()
-            .map(|p| {
-                let u = panoc(p, &gradient_of, &mut cache, &calls);
-                let m = p.replan.step.moves;
-                (u[0] - m[0].r).abs().max((u[1] - m[1].r).abs())
-            })
-            .fold(0.0f64, f64::max)
-    };
-    let (tolerance, worst) = PANOC_TOLERANCES
-        .iter()
-        .map(|t| (*t, worst_at(*t)))
-        .find(|(_, worst)| *worst <= 1e-6)
-        .expect("PANOC reaches the generated optimum at some tolerance");
-    // The evaluations each method makes per solve: PANOC's objectives and gradients (each
-    // gradient one adjoint pass), the SQP's iterations (each a QP on a linearisation; the
-    // solve linearises once to start and after each iteration, or evaluates the gradient
-    // alone when that shows convergence).
-    calls.set([0; 2]);
-    worst_at(tolerance);
-    let [costs, gradients] = calls.get();
     let iterations: usize = periods.iter().map(|p| p.replan.step.iterations).sum();
     eprintln!(
-        "replanner_step: PANOC at tolerance {tolerance:e}, worst distance to the generated answer {worst:.1e}; per solve PANOC {:.1} objectives and {:.1} gradients, the SQP {:.2} iterations",
-        costs as f64 / n,
-        gradients as f64 / n,
+        "replanner_step/generated: {:.2} SQP iterations per solve",
         iterations as f64 / n
     );
-    let mut cache = PANOCCache::new(AsrReplanner::MOVES, tolerance, 5);
+    let gradient_of = RefCell::new(AsrReplanner::new());
+    // `open` starts where the generated solve starts; `open_shift` from the previous moves
+    // shifted by one stage, the other common warm start.
+    let same = <AsrReplanner>::DESCRIPTION.warm_start;
+    let contenders = [("open", same), ("open_shift", WarmStart::Shift)].map(|(label, start)| {
+        (
+            label,
+            start,
+            panoc_tolerance(&periods, start, &gradient_of, label),
+        )
+    });
     let mut g = c.benchmark_group("replanner_step");
     let mut replanner = Box::new(AsrReplanner::new());
     let mut k = 0;
@@ -195,12 +235,23 @@ fn replanner_step(c: &mut Criterion) {
                 .map(|s| s.input.r)
         })
     });
-    g.bench_function("open", |b| {
-        b.iter(|| {
-            k = (k + 1) % periods.len();
-            panoc(black_box(&periods[k]), &gradient_of, &mut cache, &calls)[0]
-        })
-    });
+    let calls = Cell::new([0usize; 2]);
+    for (label, start, tolerance) in contenders {
+        let mut cache = PANOCCache::new(AsrReplanner::MOVES, tolerance, 5);
+        g.bench_function(label, |b| {
+            b.iter(|| {
+                k = (k + 1) % periods.len();
+                panoc(
+                    black_box(&periods[k]),
+                    start,
+                    &gradient_of,
+                    &mut cache,
+                    &calls,
+                )
+                .0[0]
+            })
+        });
+    }
     g.bench_function("generic_clarabel", |b| {
         b.iter(|| {
             k = (k + 1) % data.len();
