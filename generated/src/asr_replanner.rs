@@ -201,8 +201,10 @@ pub struct AsrReplannerStep<T = f64> {
     /// put onto them (at most the QP's tolerance): the raw solver output's
     /// violation, since nothing else moves the inputs.
     pub bound_projection: T,
-    /// Arithmetic operations of this solve: the generated part counted exactly,
-    /// the QP solver's part estimated from its iterations.
+    /// Arithmetic operations of this solve: the generated part counted in the macro
+    /// for each pass the solve made (linearisations, adjoint gradients, objectives;
+    /// a penalty over an array for one entry), the QP solver's part estimated from
+    /// its iterations.
     pub operations: usize,
 }
 impl AsrReplanner {
@@ -583,9 +585,14 @@ impl AsrReplanner {
         Self::default()
     }
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing) and one prediction, counted in the macro; an SQP
-    /// iteration repeats it.
+    /// derivatives, condensing) and one prediction, counted in the macro (a penalty
+    /// over an array for one entry).
     pub const GENERATED_OPERATIONS: usize = 2866usize;
+    /// Arithmetic operations of one adjoint gradient with the objective (the
+    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+    pub const GRADIENT_OPERATIONS: usize = 1561usize;
+    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+    pub const OBJECTIVE_OPERATIONS: usize = 597usize;
     /// Whether the condensing code is unrolled over the stages (else a loop).
     pub const UNROLLED: bool = true;
 }
@@ -2797,6 +2804,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
             }
         }
         let mut merit = self.linearize_at(state, reference, params)?;
+        let mut operations = AsrReplanner::GENERATED_OPERATIONS;
         let to_moves = |u: &[T; 2usize]| -> [[T; 1usize]; 2usize] {
             ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * 1usize + i]))
         };
@@ -2874,6 +2882,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
                 );
             if step_size <= <T as ::mpc_runtime::Scalar>::constant(0.01) * scale {
                 let trial: [T; 2usize] = ::core::array::from_fn(|c| self.z[c]);
+                operations += AsrReplanner::GRADIENT_OPERATIONS;
                 if let Ok((f, grad)) = self
                     .value_and_gradient(state, &to_moves(&trial), reference, params)
                 {
@@ -2910,6 +2919,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
             let mut trial: [T; 2usize] = ::core::array::from_fn(|c| self.z[c]);
             self.ubar = trial;
             let full = self.linearize_at(state, reference, params);
+            operations += AsrReplanner::GENERATED_OPERATIONS;
             let mut trial_merit = full.unwrap_or(<T as ::mpc_runtime::Real>::INFINITY);
             let mut linearised = full.is_ok();
             if !enough(trial_merit, alpha) {
@@ -2925,6 +2935,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
                         reference,
                         params,
                     );
+                    operations += AsrReplanner::OBJECTIVE_OPERATIONS;
                     if enough(trial_merit, alpha) {
                         break;
                     }
@@ -2933,6 +2944,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
             step_length = alpha;
             self.ubar = trial;
             merit = trial_merit;
+            if !linearised {
+                operations += AsrReplanner::GENERATED_OPERATIONS;
+            }
             if !linearised && self.linearize_at(state, reference, params).is_err() {
                 self.solver.restore_warm_start(&warm);
                 return Err(SolveError::ModelNonFinite);
@@ -2970,6 +2984,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
             }
         }
         let objective = if projected {
+            operations += AsrReplanner::OBJECTIVE_OPERATIONS;
             Self::objective(state, &self.moves, reference, params)
         } else {
             merit
@@ -2998,7 +3013,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
             status,
             max_row_violation,
             bound_projection,
-            operations: iterations * AsrReplanner::GENERATED_OPERATIONS + qp_operations,
+            operations: operations + qp_operations,
         })
     }
 }

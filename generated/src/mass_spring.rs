@@ -156,8 +156,10 @@ pub struct MassSpringStep<T = f64> {
     /// put onto them (at most the QP's tolerance): the raw solver output's
     /// violation, since nothing else moves the inputs.
     pub bound_projection: T,
-    /// Arithmetic operations of this solve: the generated part counted exactly,
-    /// the QP solver's part estimated from its iterations.
+    /// Arithmetic operations of this solve: the generated part counted in the macro
+    /// for each pass the solve made (linearisations, adjoint gradients, objectives;
+    /// a penalty over an array for one entry), the QP solver's part estimated from
+    /// its iterations.
     pub operations: usize,
 }
 impl MassSpring {
@@ -361,9 +363,14 @@ impl MassSpring {
         Self::default()
     }
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing) and one prediction, counted in the macro; an SQP
-    /// iteration repeats it.
+    /// derivatives, condensing) and one prediction, counted in the macro (a penalty
+    /// over an array for one entry).
     pub const GENERATED_OPERATIONS: usize = 796usize;
+    /// Arithmetic operations of one adjoint gradient with the objective (the
+    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+    pub const GRADIENT_OPERATIONS: usize = 729usize;
+    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+    pub const OBJECTIVE_OPERATIONS: usize = 408usize;
     /// Whether the condensing code is unrolled over the stages (else a loop).
     pub const UNROLLED: bool = true;
     /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`.
@@ -3631,6 +3638,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
             }
         }
         let mut merit = self.linearize_at(state, reference, params)?;
+        let mut operations = MassSpring::GENERATED_OPERATIONS;
         let to_moves = |u: &[T; 3usize]| -> [[T; 1usize]; 3usize] {
             ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * 1usize + i]))
         };
@@ -3697,6 +3705,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
             let mut trial: [T; 3usize] = ::core::array::from_fn(|c| self.z[c]);
             self.ubar = trial;
             let full = self.linearize_at(state, reference, params);
+            operations += MassSpring::GENERATED_OPERATIONS;
             let mut trial_merit = full.unwrap_or(<T as ::mpc_runtime::Real>::INFINITY);
             let mut linearised = full.is_ok();
             if !enough(trial_merit, alpha) {
@@ -3712,6 +3721,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
                         reference,
                         params,
                     );
+                    operations += MassSpring::OBJECTIVE_OPERATIONS;
                     if enough(trial_merit, alpha) {
                         break;
                     }
@@ -3720,6 +3730,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
             step_length = alpha;
             self.ubar = trial;
             merit = trial_merit;
+            if !linearised {
+                operations += MassSpring::GENERATED_OPERATIONS;
+            }
             if !linearised && self.linearize_at(state, reference, params).is_err() {
                 self.solver.restore_warm_start(&warm);
                 return Err(SolveError::ModelNonFinite);
@@ -3756,6 +3769,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
             }
         }
         let objective = if projected {
+            operations += MassSpring::OBJECTIVE_OPERATIONS;
             Self::objective(state, &self.moves, reference, params)
         } else {
             merit
@@ -3784,7 +3798,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
             status,
             max_row_violation,
             bound_projection,
-            operations: iterations * MassSpring::GENERATED_OPERATIONS + qp_operations,
+            operations: operations + qp_operations,
         })
     }
 }

@@ -164,8 +164,10 @@ pub struct SoftCircleStep<T = f64> {
     /// put onto them (at most the QP's tolerance): the raw solver output's
     /// violation, since nothing else moves the inputs.
     pub bound_projection: T,
-    /// Arithmetic operations of this solve: the generated part counted exactly,
-    /// the QP solver's part estimated from its iterations.
+    /// Arithmetic operations of this solve: the generated part counted in the macro
+    /// for each pass the solve made (linearisations, adjoint gradients, objectives;
+    /// a penalty over an array for one entry), the QP solver's part estimated from
+    /// its iterations.
     pub operations: usize,
 }
 impl SoftCircle {
@@ -363,9 +365,14 @@ impl SoftCircle {
         Self::default()
     }
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing) and one prediction, counted in the macro; an SQP
-    /// iteration repeats it.
+    /// derivatives, condensing) and one prediction, counted in the macro (a penalty
+    /// over an array for one entry).
     pub const GENERATED_OPERATIONS: usize = 548usize;
+    /// Arithmetic operations of one adjoint gradient with the objective (the
+    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+    pub const GRADIENT_OPERATIONS: usize = 588usize;
+    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+    pub const OBJECTIVE_OPERATIONS: usize = 252usize;
     /// Whether the condensing code is unrolled over the stages (else a loop).
     pub const UNROLLED: bool = true;
 }
@@ -1484,6 +1491,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
             }
         }
         let mut merit = self.linearize_at(state, reference, params)?;
+        let mut operations = SoftCircle::GENERATED_OPERATIONS;
         let to_moves = |u: &[T; 6usize]| -> [[T; 2usize]; 3usize] {
             ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * 2usize + i]))
         };
@@ -1546,6 +1554,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
             let mut trial: [T; 6usize] = ::core::array::from_fn(|c| self.z[c]);
             self.ubar = trial;
             let full = self.linearize_at(state, reference, params);
+            operations += SoftCircle::GENERATED_OPERATIONS;
             let mut trial_merit = full.unwrap_or(<T as ::mpc_runtime::Real>::INFINITY);
             let mut linearised = full.is_ok();
             if !enough(trial_merit, alpha) {
@@ -1561,6 +1570,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
                         reference,
                         params,
                     );
+                    operations += SoftCircle::OBJECTIVE_OPERATIONS;
                     if enough(trial_merit, alpha) {
                         break;
                     }
@@ -1569,6 +1579,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
             step_length = alpha;
             self.ubar = trial;
             merit = trial_merit;
+            if !linearised {
+                operations += SoftCircle::GENERATED_OPERATIONS;
+            }
             if !linearised && self.linearize_at(state, reference, params).is_err() {
                 self.solver.restore_warm_start(&warm);
                 return Err(SolveError::ModelNonFinite);
@@ -1605,6 +1618,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
             }
         }
         let objective = if projected {
+            operations += SoftCircle::OBJECTIVE_OPERATIONS;
             Self::objective(state, &self.moves, reference, params)
         } else {
             merit
@@ -1633,7 +1647,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
             status,
             max_row_violation,
             bound_projection,
-            operations: iterations * SoftCircle::GENERATED_OPERATIONS + qp_operations,
+            operations: operations + qp_operations,
         })
     }
 }

@@ -156,8 +156,10 @@ pub struct UnicycleStep<T = f64> {
     /// put onto them (at most the QP's tolerance): the raw solver output's
     /// violation, since nothing else moves the inputs.
     pub bound_projection: T,
-    /// Arithmetic operations of this solve: the generated part counted exactly,
-    /// the QP solver's part estimated from its iterations.
+    /// Arithmetic operations of this solve: the generated part counted in the macro
+    /// for each pass the solve made (linearisations, adjoint gradients, objectives;
+    /// a penalty over an array for one entry), the QP solver's part estimated from
+    /// its iterations.
     pub operations: usize,
 }
 impl Unicycle {
@@ -562,9 +564,14 @@ impl Unicycle {
         Self::default()
     }
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing) and one prediction, counted in the macro; an SQP
-    /// iteration repeats it.
+    /// derivatives, condensing) and one prediction, counted in the macro (a penalty
+    /// over an array for one entry).
     pub const GENERATED_OPERATIONS: usize = 5357usize;
+    /// Arithmetic operations of one adjoint gradient with the objective (the
+    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+    pub const GRADIENT_OPERATIONS: usize = 3183usize;
+    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+    pub const OBJECTIVE_OPERATIONS: usize = 1176usize;
     /// Whether the condensing code is unrolled over the stages (else a loop).
     pub const UNROLLED: bool = true;
 }
@@ -3507,6 +3514,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
             }
         }
         let mut merit = self.linearize_at(state, reference, params)?;
+        let mut operations = Unicycle::GENERATED_OPERATIONS;
         let to_moves = |u: &[T; 6usize]| -> [[T; 2usize]; 3usize] {
             ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * 2usize + i]))
         };
@@ -3569,6 +3577,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
             let mut trial: [T; 6usize] = ::core::array::from_fn(|c| self.z[c]);
             self.ubar = trial;
             let full = self.linearize_at(state, reference, params);
+            operations += Unicycle::GENERATED_OPERATIONS;
             let mut trial_merit = full.unwrap_or(<T as ::mpc_runtime::Real>::INFINITY);
             let mut linearised = full.is_ok();
             if !enough(trial_merit, alpha) {
@@ -3584,6 +3593,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
                         reference,
                         params,
                     );
+                    operations += Unicycle::OBJECTIVE_OPERATIONS;
                     if enough(trial_merit, alpha) {
                         break;
                     }
@@ -3592,6 +3602,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
             step_length = alpha;
             self.ubar = trial;
             merit = trial_merit;
+            if !linearised {
+                operations += Unicycle::GENERATED_OPERATIONS;
+            }
             if !linearised && self.linearize_at(state, reference, params).is_err() {
                 self.solver.restore_warm_start(&warm);
                 return Err(SolveError::ModelNonFinite);
@@ -3628,6 +3641,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
             }
         }
         let objective = if projected {
+            operations += Unicycle::OBJECTIVE_OPERATIONS;
             Self::objective(state, &self.moves, reference, params)
         } else {
             merit
@@ -3656,7 +3670,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
             status,
             max_row_violation,
             bound_projection,
-            operations: iterations * Unicycle::GENERATED_OPERATIONS + qp_operations,
+            operations: operations + qp_operations,
         })
     }
 }
@@ -3889,8 +3903,10 @@ pub struct UnicycleLoopedStep<T = f64> {
     /// put onto them (at most the QP's tolerance): the raw solver output's
     /// violation, since nothing else moves the inputs.
     pub bound_projection: T,
-    /// Arithmetic operations of this solve: the generated part counted exactly,
-    /// the QP solver's part estimated from its iterations.
+    /// Arithmetic operations of this solve: the generated part counted in the macro
+    /// for each pass the solve made (linearisations, adjoint gradients, objectives;
+    /// a penalty over an array for one entry), the QP solver's part estimated from
+    /// its iterations.
     pub operations: usize,
 }
 impl UnicycleLooped {
@@ -4295,9 +4311,14 @@ impl UnicycleLooped {
         Self::default()
     }
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing) and one prediction, counted in the macro; an SQP
-    /// iteration repeats it.
+    /// derivatives, condensing) and one prediction, counted in the macro (a penalty
+    /// over an array for one entry).
     pub const GENERATED_OPERATIONS: usize = 7169usize;
+    /// Arithmetic operations of one adjoint gradient with the objective (the
+    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+    pub const GRADIENT_OPERATIONS: usize = 3183usize;
+    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+    pub const OBJECTIVE_OPERATIONS: usize = 1176usize;
     /// Whether the condensing code is unrolled over the stages (else a loop).
     pub const UNROLLED: bool = false;
 }
@@ -5686,6 +5707,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
             }
         }
         let mut merit = self.linearize_at(state, reference, params)?;
+        let mut operations = UnicycleLooped::GENERATED_OPERATIONS;
         let to_moves = |u: &[T; 6usize]| -> [[T; 2usize]; 3usize] {
             ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * 2usize + i]))
         };
@@ -5748,6 +5770,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
             let mut trial: [T; 6usize] = ::core::array::from_fn(|c| self.z[c]);
             self.ubar = trial;
             let full = self.linearize_at(state, reference, params);
+            operations += UnicycleLooped::GENERATED_OPERATIONS;
             let mut trial_merit = full.unwrap_or(<T as ::mpc_runtime::Real>::INFINITY);
             let mut linearised = full.is_ok();
             if !enough(trial_merit, alpha) {
@@ -5763,6 +5786,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
                         reference,
                         params,
                     );
+                    operations += UnicycleLooped::OBJECTIVE_OPERATIONS;
                     if enough(trial_merit, alpha) {
                         break;
                     }
@@ -5771,6 +5795,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
             step_length = alpha;
             self.ubar = trial;
             merit = trial_merit;
+            if !linearised {
+                operations += UnicycleLooped::GENERATED_OPERATIONS;
+            }
             if !linearised && self.linearize_at(state, reference, params).is_err() {
                 self.solver.restore_warm_start(&warm);
                 return Err(SolveError::ModelNonFinite);
@@ -5807,6 +5834,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
             }
         }
         let objective = if projected {
+            operations += UnicycleLooped::OBJECTIVE_OPERATIONS;
             Self::objective(state, &self.moves, reference, params)
         } else {
             merit
@@ -5835,7 +5863,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
             status,
             max_row_violation,
             bound_projection,
-            operations: iterations * UnicycleLooped::GENERATED_OPERATIONS + qp_operations,
+            operations: operations + qp_operations,
         })
     }
 }

@@ -176,8 +176,10 @@ pub struct VesselStep<T = f64> {
     /// put onto them (at most the QP's tolerance): the raw solver output's
     /// violation, since nothing else moves the inputs.
     pub bound_projection: T,
-    /// Arithmetic operations of this solve: the generated part counted exactly,
-    /// the QP solver's part estimated from its iterations.
+    /// Arithmetic operations of this solve: the generated part counted in the macro
+    /// for each pass the solve made (linearisations, adjoint gradients, objectives;
+    /// a penalty over an array for one entry), the QP solver's part estimated from
+    /// its iterations.
     pub operations: usize,
 }
 impl Vessel {
@@ -3009,9 +3011,14 @@ impl Vessel {
         Self::default()
     }
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing) and one prediction, counted in the macro; an SQP
-    /// iteration repeats it.
+    /// derivatives, condensing) and one prediction, counted in the macro (a penalty
+    /// over an array for one entry).
     pub const GENERATED_OPERATIONS: usize = 71436usize;
+    /// Arithmetic operations of one adjoint gradient with the objective (the
+    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+    pub const GRADIENT_OPERATIONS: usize = 55748usize;
+    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+    pub const OBJECTIVE_OPERATIONS: usize = 8661usize;
     /// Whether the condensing code is unrolled over the stages (else a loop).
     pub const UNROLLED: bool = false;
 }
@@ -5002,6 +5009,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
             }
         }
         let mut merit = self.linearize_at(state, reference, params)?;
+        let mut operations = Vessel::GENERATED_OPERATIONS;
         let to_moves = |u: &[T; 6usize]| -> [[T; 2usize]; 3usize] {
             ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * 2usize + i]))
         };
@@ -5064,6 +5072,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
             let mut trial: [T; 6usize] = ::core::array::from_fn(|c| self.z[c]);
             self.ubar = trial;
             let full = self.linearize_at(state, reference, params);
+            operations += Vessel::GENERATED_OPERATIONS;
             let mut trial_merit = full.unwrap_or(<T as ::mpc_runtime::Real>::INFINITY);
             let mut linearised = full.is_ok();
             if !enough(trial_merit, alpha) {
@@ -5079,6 +5088,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
                         reference,
                         params,
                     );
+                    operations += Vessel::OBJECTIVE_OPERATIONS;
                     if enough(trial_merit, alpha) {
                         break;
                     }
@@ -5087,6 +5097,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
             step_length = alpha;
             self.ubar = trial;
             merit = trial_merit;
+            if !linearised {
+                operations += Vessel::GENERATED_OPERATIONS;
+            }
             if !linearised && self.linearize_at(state, reference, params).is_err() {
                 self.solver.restore_warm_start(&warm);
                 return Err(SolveError::ModelNonFinite);
@@ -5123,6 +5136,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
             }
         }
         let objective = if projected {
+            operations += Vessel::OBJECTIVE_OPERATIONS;
             Self::objective(state, &self.moves, reference, params)
         } else {
             merit
@@ -5151,7 +5165,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
             status,
             max_row_violation,
             bound_projection,
-            operations: iterations * Vessel::GENERATED_OPERATIONS + qp_operations,
+            operations: operations + qp_operations,
         })
     }
 }

@@ -187,6 +187,7 @@ pub enum WarmStart {
 
 impl WarmStart {
     /// The index of the previous move that move `j` of `control` starts from.
+    #[inline]
     pub fn source(self, j: usize, control: usize) -> usize {
         match self {
             WarmStart::Shift => (j + 1).min(control - 1),

@@ -239,8 +239,10 @@ pub fn records(model: &Model, layout: &Layout) -> TokenStream {
             /// put onto them (at most the QP's tolerance): the raw solver output's
             /// violation, since nothing else moves the inputs.
             pub bound_projection: T,
-            /// Arithmetic operations of this solve: the generated part counted exactly,
-            /// the QP solver's part estimated from its iterations.
+            /// Arithmetic operations of this solve: the generated part counted in the macro
+            /// for each pass the solve made (linearisations, adjoint gradients, objectives;
+            /// a penalty over an array for one entry), the QP solver's part estimated from
+            /// its iterations.
             pub operations: usize,
         }
     });

@@ -920,6 +920,28 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
     let condense = &cond.per_solve;
     let generated_ops =
         np * per_stage_model_ops + cond.operations + 2 * nuc * nuc + np * f.step.operations;
+    // The adjoint gradient: the forward pass with the step's Jacobians and the penalties'
+    // gradients, and the backward sweep (counted dense: the Jacobians' transposes times the
+    // costate, the observed quantities' weighted errors), then the moves' terms.
+    let nobs = layout.observed.len();
+    let gradient_ops = np
+        * (f.linearize.operations
+            + f.observe.operations
+            + f.penalties
+                .iter()
+                .map(|pf| pf.gradient.operations)
+                .sum::<usize>()
+            + 2 * (ns * ns + ns * nu + nobs * ns + nobs))
+        + 8 * nuc;
+    let objective_ops = np
+        * (f.step.operations
+            + f.observed.operations
+            + f.penalties
+                .iter()
+                .map(|pf| pf.value.operations)
+                .sum::<usize>()
+            + 3 * nobs)
+        + 6 * nuc;
     let last_move = nc - 1;
     let loop_note = if unroll {
         "unrolled"
@@ -945,6 +967,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
             let scale = (0..#nuc).fold(<T as #real>::ONE, |m, c| #real::max(m, #real::abs(start[c])));
             if step_size <= #gradient_first_step * scale {
                 let trial: [T; #nuc] = ::core::array::from_fn(|c| self.z[c]);
+                operations += #name::GRADIENT_OPERATIONS;
                 if let Ok((f, grad)) = self.value_and_gradient(state, &to_moves(&trial), reference, params) {
                     if enough(f, <T as #real>::ONE) {
                         let r = self.kkt_residual_with(&grad, &trial, &self.y_bounds, &self.y_rows);
@@ -1091,9 +1114,16 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
             }
 
             /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-            /// derivatives, condensing) and one prediction, counted in the macro; an SQP
-            /// iteration repeats it.
+            /// derivatives, condensing) and one prediction, counted in the macro (a penalty
+            /// over an array for one entry).
             pub const GENERATED_OPERATIONS: usize = #generated_ops;
+
+            /// Arithmetic operations of one adjoint gradient with the objective (the
+            /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+            pub const GRADIENT_OPERATIONS: usize = #gradient_ops;
+
+            /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+            pub const OBJECTIVE_OPERATIONS: usize = #objective_ops;
 
             /// Whether the condensing code is unrolled over the stages (else a loop).
             pub const UNROLLED: bool = #unroll;
@@ -1410,6 +1440,8 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                     }
                 }
                 let mut merit = self.linearize_at(state, reference, params)?;
+                // The model's operations of this solve, pass by pass.
+                let mut operations = #name::GENERATED_OPERATIONS;
                 let to_moves = |u: &[T; #nuc]| -> [[T; #nu]; #nc] {
                     ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * #nu + i]))
                 };
@@ -1477,6 +1509,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                     let mut trial: [T; #nuc] = ::core::array::from_fn(|c| self.z[c]);
                     self.ubar = trial;
                     let full = self.linearize_at(state, reference, params);
+                    operations += #name::GENERATED_OPERATIONS;
                     let mut trial_merit = full.unwrap_or(#inf);
                     let mut linearised = full.is_ok();
                     if !enough(trial_merit, alpha) {
@@ -1488,6 +1521,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                                 trial[c] = start[c] + alpha * (self.z[c] - start[c]);
                             }
                             trial_merit = Self::objective(state, &to_moves(&trial), reference, params);
+                            operations += #name::OBJECTIVE_OPERATIONS;
                             if enough(trial_merit, alpha) {
                                 break;
                             }
@@ -1496,6 +1530,9 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                     step_length = alpha;
                     self.ubar = trial;
                     merit = trial_merit;
+                    if !linearised {
+                        operations += #name::GENERATED_OPERATIONS;
+                    }
                     if !linearised && self.linearize_at(state, reference, params).is_err() {
                         // The point's linearisation is lost: report it, and leave the
                         // controller as it was before this step.
@@ -1532,7 +1569,12 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                         states[k] = #state::from_array(x);
                     }
                 }
-                let objective = if projected { Self::objective(state, &self.moves, reference, params) } else { merit };
+                let objective = if projected {
+                    operations += #name::OBJECTIVE_OPERATIONS;
+                    Self::objective(state, &self.moves, reference, params)
+                } else {
+                    merit
+                };
                 let slacks: [T; #nsoft] = if #line_search {
                     let z0 = self.nominal_point();
                     ::core::array::from_fn(|s| z0[#nuc + s])
@@ -1553,8 +1595,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                     status,
                     max_row_violation,
                     bound_projection,
-                    operations: iterations * #name::GENERATED_OPERATIONS
-                        + qp_operations,
+                    operations: operations + qp_operations,
                 })
             }
         }
