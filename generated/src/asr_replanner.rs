@@ -585,9 +585,9 @@ impl AsrReplanner {
         Self::default()
     }
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing) and one prediction, counted in the macro (a penalty
-    /// over an array for one entry).
-    pub const GENERATED_OPERATIONS: usize = 2866usize;
+    /// derivatives, condensing), counted in the macro (a penalty over an array for
+    /// one entry).
+    pub const GENERATED_OPERATIONS: usize = 2686usize;
     /// Arithmetic operations of one adjoint gradient with the objective (the
     /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
     pub const GRADIENT_OPERATIONS: usize = 1561usize;
@@ -2586,13 +2586,27 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
         reference: &AsrReplannerReference<T>,
         params: &AsrReplannerParams<T>,
     ) -> T {
+        Self::predict(state, moves, reference, params).0
+    }
+    /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
+    /// that `objective` alone stores none).
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    #[inline(always)]
+    fn predict(
+        state: &AsrReplannerState<T>,
+        moves: &[[T; 1usize]; 2usize],
+        reference: &AsrReplannerReference<T>,
+        params: &AsrReplannerParams<T>,
+    ) -> (T, [[T; 3usize]; 15usize]) {
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         let mut cost = <T as ::mpc_runtime::Real>::ZERO;
         let mut x = state.to_array();
+        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
         for k in 0..15usize {
             x = AsrReplanner::step(&x, &moves[k.min(1usize)], &p);
+            states[k] = x;
             let obs = AsrReplanner::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
@@ -2613,7 +2627,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
                 += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
                     + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
         }
-        cost
+        (cost, states)
     }
     /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
     /// where the objective is differentiable (a soft bound exactly at its limit takes
@@ -2975,20 +2989,18 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
         let mut states: [AsrReplannerState<T>; 15usize] = ::core::array::from_fn(|k| AsrReplannerState::from_array(
             self.xbar[k + 1],
         ));
+        let mut objective = merit;
         if projected {
-            let p = params.scalars();
-            let mut x = state.to_array();
-            for k in 0..15usize {
-                x = AsrReplanner::step(&x, &self.moves[k.min(1usize)], &p);
-                states[k] = AsrReplannerState::from_array(x);
-            }
-        }
-        let objective = if projected {
             operations += AsrReplanner::OBJECTIVE_OPERATIONS;
-            Self::objective(state, &self.moves, reference, params)
-        } else {
-            merit
-        };
+            let (value, predicted) = Self::predict(
+                state,
+                &self.moves,
+                reference,
+                params,
+            );
+            objective = value;
+            states = predicted.map(AsrReplannerState::from_array);
+        }
         let slacks: [T; 0usize] = if true {
             let z0 = self.nominal_point();
             ::core::array::from_fn(|s| z0[2usize + s])

@@ -4233,9 +4233,9 @@ impl AsrTracker {
         Self::default()
     }
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing) and one prediction, counted in the macro (a penalty
-    /// over an array for one entry).
-    pub const GENERATED_OPERATIONS: usize = 71112usize;
+    /// derivatives, condensing), counted in the macro (a penalty over an array for
+    /// one entry).
+    pub const GENERATED_OPERATIONS: usize = 59772usize;
     /// Arithmetic operations of one adjoint gradient with the objective (the
     /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
     pub const GRADIENT_OPERATIONS: usize = 52044usize;
@@ -6433,13 +6433,27 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
         reference: &AsrTrackerReference<T>,
         params: &AsrTrackerParams<T>,
     ) -> T {
+        Self::predict(state, moves, reference, params).0
+    }
+    /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
+    /// that `objective` alone stores none).
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    #[inline(always)]
+    fn predict(
+        state: &AsrTrackerState<T>,
+        moves: &[[T; 4usize]; 2usize],
+        reference: &AsrTrackerReference<T>,
+        params: &AsrTrackerParams<T>,
+    ) -> (T, [[T; 5usize]; 20usize]) {
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         let mut cost = <T as ::mpc_runtime::Real>::ZERO;
         let mut x = state.to_array();
+        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 20usize];
         for k in 0..20usize {
             x = AsrTracker::step(&x, &moves[k.min(1usize)], &p);
+            states[k] = x;
             let obs = AsrTracker::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
@@ -6505,7 +6519,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
                 += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
                     + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
         }
-        cost
+        (cost, states)
     }
     /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
     /// where the objective is differentiable (a soft bound exactly at its limit takes
@@ -7007,20 +7021,18 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
         let mut states: [AsrTrackerState<T>; 20usize] = ::core::array::from_fn(|k| AsrTrackerState::from_array(
             self.xbar[k + 1],
         ));
+        let mut objective = merit;
         if projected {
-            let p = params.scalars();
-            let mut x = state.to_array();
-            for k in 0..20usize {
-                x = AsrTracker::step(&x, &self.moves[k.min(1usize)], &p);
-                states[k] = AsrTrackerState::from_array(x);
-            }
-        }
-        let objective = if projected {
             operations += AsrTracker::OBJECTIVE_OPERATIONS;
-            Self::objective(state, &self.moves, reference, params)
-        } else {
-            merit
-        };
+            let (value, predicted) = Self::predict(
+                state,
+                &self.moves,
+                reference,
+                params,
+            );
+            objective = value;
+            states = predicted.map(AsrTrackerState::from_array);
+        }
         let slacks: [T; 80usize] = if false {
             let z0 = self.nominal_point();
             ::core::array::from_fn(|s| z0[8usize + s])
@@ -11364,9 +11376,9 @@ impl AsrTrackerUnrolled {
         Self::default()
     }
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing) and one prediction, counted in the macro (a penalty
-    /// over an array for one entry).
-    pub const GENERATED_OPERATIONS: usize = 69448usize;
+    /// derivatives, condensing), counted in the macro (a penalty over an array for
+    /// one entry).
+    pub const GENERATED_OPERATIONS: usize = 58108usize;
     /// Arithmetic operations of one adjoint gradient with the objective (the
     /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
     pub const GRADIENT_OPERATIONS: usize = 52044usize;
@@ -22415,13 +22427,27 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
         reference: &AsrTrackerUnrolledReference<T>,
         params: &AsrTrackerUnrolledParams<T>,
     ) -> T {
+        Self::predict(state, moves, reference, params).0
+    }
+    /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
+    /// that `objective` alone stores none).
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    #[inline(always)]
+    fn predict(
+        state: &AsrTrackerUnrolledState<T>,
+        moves: &[[T; 4usize]; 2usize],
+        reference: &AsrTrackerUnrolledReference<T>,
+        params: &AsrTrackerUnrolledParams<T>,
+    ) -> (T, [[T; 5usize]; 20usize]) {
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         let mut cost = <T as ::mpc_runtime::Real>::ZERO;
         let mut x = state.to_array();
+        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 20usize];
         for k in 0..20usize {
             x = AsrTrackerUnrolled::step(&x, &moves[k.min(1usize)], &p);
+            states[k] = x;
             let obs = AsrTrackerUnrolled::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
@@ -22487,7 +22513,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
                 += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
                     + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
         }
-        cost
+        (cost, states)
     }
     /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
     /// where the objective is differentiable (a soft bound exactly at its limit takes
@@ -22989,20 +23015,18 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
         let mut states: [AsrTrackerUnrolledState<T>; 20usize] = ::core::array::from_fn(|
             k|
         AsrTrackerUnrolledState::from_array(self.xbar[k + 1]));
+        let mut objective = merit;
         if projected {
-            let p = params.scalars();
-            let mut x = state.to_array();
-            for k in 0..20usize {
-                x = AsrTrackerUnrolled::step(&x, &self.moves[k.min(1usize)], &p);
-                states[k] = AsrTrackerUnrolledState::from_array(x);
-            }
-        }
-        let objective = if projected {
             operations += AsrTrackerUnrolled::OBJECTIVE_OPERATIONS;
-            Self::objective(state, &self.moves, reference, params)
-        } else {
-            merit
-        };
+            let (value, predicted) = Self::predict(
+                state,
+                &self.moves,
+                reference,
+                params,
+            );
+            objective = value;
+            states = predicted.map(AsrTrackerUnrolledState::from_array);
+        }
         let slacks: [T; 80usize] = if false {
             let z0 = self.nominal_point();
             ::core::array::from_fn(|s| z0[8usize + s])

@@ -4322,9 +4322,9 @@ impl AsrTrackerRti {
         Self::default()
     }
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing) and one prediction, counted in the macro (a penalty
-    /// over an array for one entry).
-    pub const GENERATED_OPERATIONS: usize = 73188usize;
+    /// derivatives, condensing), counted in the macro (a penalty over an array for
+    /// one entry).
+    pub const GENERATED_OPERATIONS: usize = 61048usize;
     /// Arithmetic operations of one adjoint gradient with the objective (the
     /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
     pub const GRADIENT_OPERATIONS: usize = 53344usize;
@@ -6434,13 +6434,27 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
         reference: &AsrTrackerRtiReference<T>,
         params: &AsrTrackerRtiParams<T>,
     ) -> T {
+        Self::predict(state, moves, reference, params).0
+    }
+    /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
+    /// that `objective` alone stores none).
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    #[inline(always)]
+    fn predict(
+        state: &AsrTrackerRtiState<T>,
+        moves: &[[T; 4usize]; 2usize],
+        reference: &AsrTrackerRtiReference<T>,
+        params: &AsrTrackerRtiParams<T>,
+    ) -> (T, [[T; 5usize]; 20usize]) {
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         let mut cost = <T as ::mpc_runtime::Real>::ZERO;
         let mut x = state.to_array();
+        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 20usize];
         for k in 0..20usize {
             x = AsrTrackerRti::step(&x, &moves[k.min(1usize)], &p);
+            states[k] = x;
             let obs = AsrTrackerRti::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
@@ -6506,7 +6520,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
                 += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
                     + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
         }
-        cost
+        (cost, states)
     }
     /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
     /// where the objective is differentiable (a soft bound exactly at its limit takes
@@ -6984,20 +6998,18 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
         let mut states: [AsrTrackerRtiState<T>; 20usize] = ::core::array::from_fn(|k| AsrTrackerRtiState::from_array(
             self.xbar[k + 1],
         ));
+        let mut objective = merit;
         if projected {
-            let p = params.scalars();
-            let mut x = state.to_array();
-            for k in 0..20usize {
-                x = AsrTrackerRti::step(&x, &self.moves[k.min(1usize)], &p);
-                states[k] = AsrTrackerRtiState::from_array(x);
-            }
-        }
-        let objective = if projected {
             operations += AsrTrackerRti::OBJECTIVE_OPERATIONS;
-            Self::objective(state, &self.moves, reference, params)
-        } else {
-            merit
-        };
+            let (value, predicted) = Self::predict(
+                state,
+                &self.moves,
+                reference,
+                params,
+            );
+            objective = value;
+            states = predicted.map(AsrTrackerRtiState::from_array);
+        }
         let slacks: [T; 80usize] = if false {
             let z0 = self.nominal_point();
             ::core::array::from_fn(|s| z0[8usize + s])

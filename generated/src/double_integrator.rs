@@ -316,9 +316,9 @@ impl DoubleIntegrator {
         Self::default()
     }
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing) and one prediction, counted in the macro (a penalty
-    /// over an array for one entry).
-    pub const GENERATED_OPERATIONS: usize = 586usize;
+    /// derivatives, condensing), counted in the macro (a penalty over an array for
+    /// one entry).
+    pub const GENERATED_OPERATIONS: usize = 466usize;
     /// Arithmetic operations of one adjoint gradient with the objective (the
     /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
     pub const GRADIENT_OPERATIONS: usize = 632usize;
@@ -1161,13 +1161,27 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
         reference: &DoubleIntegratorReference<T>,
         params: &DoubleIntegratorParams<T>,
     ) -> T {
+        Self::predict(state, moves, reference, params).0
+    }
+    /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
+    /// that `objective` alone stores none).
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    #[inline(always)]
+    fn predict(
+        state: &DoubleIntegratorState<T>,
+        moves: &[[T; 1usize]; 4usize],
+        reference: &DoubleIntegratorReference<T>,
+        params: &DoubleIntegratorParams<T>,
+    ) -> (T, [[T; 2usize]; 20usize]) {
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         let mut cost = <T as ::mpc_runtime::Real>::ZERO;
         let mut x = state.to_array();
+        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize];
         for k in 0..20usize {
             x = DoubleIntegrator::step(&x, &moves[k.min(3usize)], &p);
+            states[k] = x;
             let obs = DoubleIntegrator::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
@@ -1186,7 +1200,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
                 += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
                     + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
         }
-        cost
+        (cost, states)
     }
     /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
     /// where the objective is differentiable (a soft bound exactly at its limit takes
@@ -1473,20 +1487,18 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
         let mut states: [DoubleIntegratorState<T>; 20usize] = ::core::array::from_fn(|k| DoubleIntegratorState::from_array(
             self.xbar[k + 1],
         ));
+        let mut objective = merit;
         if projected {
-            let p = params.scalars();
-            let mut x = state.to_array();
-            for k in 0..20usize {
-                x = DoubleIntegrator::step(&x, &self.moves[k.min(3usize)], &p);
-                states[k] = DoubleIntegratorState::from_array(x);
-            }
-        }
-        let objective = if projected {
             operations += DoubleIntegrator::OBJECTIVE_OPERATIONS;
-            Self::objective(state, &self.moves, reference, params)
-        } else {
-            merit
-        };
+            let (value, predicted) = Self::predict(
+                state,
+                &self.moves,
+                reference,
+                params,
+            );
+            objective = value;
+            states = predicted.map(DoubleIntegratorState::from_array);
+        }
         let slacks: [T; 0usize] = if false {
             let z0 = self.nominal_point();
             ::core::array::from_fn(|s| z0[4usize + s])

@@ -363,9 +363,9 @@ impl MassSpring {
         Self::default()
     }
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing) and one prediction, counted in the macro (a penalty
-    /// over an array for one entry).
-    pub const GENERATED_OPERATIONS: usize = 796usize;
+    /// derivatives, condensing), counted in the macro (a penalty over an array for
+    /// one entry).
+    pub const GENERATED_OPERATIONS: usize = 556usize;
     /// Arithmetic operations of one adjoint gradient with the objective (the
     /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
     pub const GRADIENT_OPERATIONS: usize = 729usize;
@@ -3404,13 +3404,27 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
         reference: &MassSpringReference<T>,
         params: &MassSpringParams<T>,
     ) -> T {
+        Self::predict(state, moves, reference, params).0
+    }
+    /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
+    /// that `objective` alone stores none).
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    #[inline(always)]
+    fn predict(
+        state: &MassSpringState<T>,
+        moves: &[[T; 1usize]; 3usize],
+        reference: &MassSpringReference<T>,
+        params: &MassSpringParams<T>,
+    ) -> (T, [[T; 2usize]; 15usize]) {
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         let mut cost = <T as ::mpc_runtime::Real>::ZERO;
         let mut x = state.to_array();
+        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize];
         for k in 0..15usize {
             x = MassSpring::step(&x, &moves[k.min(2usize)], &p);
+            states[k] = x;
             let obs = MassSpring::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
@@ -3442,7 +3456,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
                 += <T as ::mpc_runtime::Scalar>::constant(0.05) * e * e
                     + <T as ::mpc_runtime::Scalar>::constant(0.01) * d * d;
         }
-        cost
+        (cost, states)
     }
     /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
     /// where the objective is differentiable (a soft bound exactly at its limit takes
@@ -3760,20 +3774,18 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
         let mut states: [MassSpringState<T>; 15usize] = ::core::array::from_fn(|k| MassSpringState::from_array(
             self.xbar[k + 1],
         ));
+        let mut objective = merit;
         if projected {
-            let p = params.scalars();
-            let mut x = state.to_array();
-            for k in 0..15usize {
-                x = MassSpring::step(&x, &self.moves[k.min(2usize)], &p);
-                states[k] = MassSpringState::from_array(x);
-            }
-        }
-        let objective = if projected {
             operations += MassSpring::OBJECTIVE_OPERATIONS;
-            Self::objective(state, &self.moves, reference, params)
-        } else {
-            merit
-        };
+            let (value, predicted) = Self::predict(
+                state,
+                &self.moves,
+                reference,
+                params,
+            );
+            objective = value;
+            states = predicted.map(MassSpringState::from_array);
+        }
         let slacks: [T; 45usize] = if false {
             let z0 = self.nominal_point();
             ::core::array::from_fn(|s| z0[3usize + s])

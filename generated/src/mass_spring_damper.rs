@@ -389,9 +389,9 @@ impl MassSpringDamper {
         Self::default()
     }
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing) and one prediction, counted in the macro (a penalty
-    /// over an array for one entry).
-    pub const GENERATED_OPERATIONS: usize = 2956usize;
+    /// derivatives, condensing), counted in the macro (a penalty over an array for
+    /// one entry).
+    pub const GENERATED_OPERATIONS: usize = 1756usize;
     /// Arithmetic operations of one adjoint gradient with the objective (the
     /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
     pub const GRADIENT_OPERATIONS: usize = 1952usize;
@@ -6648,13 +6648,27 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
         reference: &MassSpringDamperReference<T>,
         params: &MassSpringDamperParams<T>,
     ) -> T {
+        Self::predict(state, moves, reference, params).0
+    }
+    /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
+    /// that `objective` alone stores none).
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    #[inline(always)]
+    fn predict(
+        state: &MassSpringDamperState<T>,
+        moves: &[[T; 1usize]; 4usize],
+        reference: &MassSpringDamperReference<T>,
+        params: &MassSpringDamperParams<T>,
+    ) -> (T, [[T; 2usize]; 30usize]) {
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         let mut cost = <T as ::mpc_runtime::Real>::ZERO;
         let mut x = state.to_array();
+        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 30usize];
         for k in 0..30usize {
             x = MassSpringDamper::step(&x, &moves[k.min(3usize)], &p);
+            states[k] = x;
             let obs = MassSpringDamper::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(50.0) * e * e;
@@ -6685,7 +6699,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
                 += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
                     + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
         }
-        cost
+        (cost, states)
     }
     /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
     /// where the objective is differentiable (a soft bound exactly at its limit takes
@@ -6998,20 +7012,18 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
         let mut states: [MassSpringDamperState<T>; 30usize] = ::core::array::from_fn(|k| MassSpringDamperState::from_array(
             self.xbar[k + 1],
         ));
+        let mut objective = merit;
         if projected {
-            let p = params.scalars();
-            let mut x = state.to_array();
-            for k in 0..30usize {
-                x = MassSpringDamper::step(&x, &self.moves[k.min(3usize)], &p);
-                states[k] = MassSpringDamperState::from_array(x);
-            }
-        }
-        let objective = if projected {
             operations += MassSpringDamper::OBJECTIVE_OPERATIONS;
-            Self::objective(state, &self.moves, reference, params)
-        } else {
-            merit
-        };
+            let (value, predicted) = Self::predict(
+                state,
+                &self.moves,
+                reference,
+                params,
+            );
+            objective = value;
+            states = predicted.map(MassSpringDamperState::from_array);
+        }
         let slacks: [T; 60usize] = if false {
             let z0 = self.nominal_point();
             ::core::array::from_fn(|s| z0[4usize + s])

@@ -741,9 +741,9 @@ impl ObstacleUnicycle {
         Self::default()
     }
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing) and one prediction, counted in the macro (a penalty
-    /// over an array for one entry).
-    pub const GENERATED_OPERATIONS: usize = 7922usize;
+    /// derivatives, condensing), counted in the macro (a penalty over an array for
+    /// one entry).
+    pub const GENERATED_OPERATIONS: usize = 7007usize;
     /// Arithmetic operations of one adjoint gradient with the objective (the
     /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
     pub const GRADIENT_OPERATIONS: usize = 3453usize;
@@ -5086,13 +5086,27 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
         reference: &ObstacleUnicycleReference<T>,
         params: &ObstacleUnicycleParams<T>,
     ) -> T {
+        Self::predict(state, moves, reference, params).0
+    }
+    /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
+    /// that `objective` alone stores none).
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    #[inline(always)]
+    fn predict(
+        state: &ObstacleUnicycleState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &ObstacleUnicycleReference<T>,
+        params: &ObstacleUnicycleParams<T>,
+    ) -> (T, [[T; 3usize]; 15usize]) {
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         let mut cost = <T as ::mpc_runtime::Real>::ZERO;
         let mut x = state.to_array();
+        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
         for k in 0..15usize {
             x = ObstacleUnicycle::step(&x, &moves[k.min(2usize)], &p);
+            states[k] = x;
             let obs = ObstacleUnicycle::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
@@ -5119,7 +5133,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
                 += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
                     + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
         }
-        cost
+        (cost, states)
     }
     /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
     /// where the objective is differentiable (a soft bound exactly at its limit takes
@@ -5497,20 +5511,18 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
         let mut states: [ObstacleUnicycleState<T>; 15usize] = ::core::array::from_fn(|k| ObstacleUnicycleState::from_array(
             self.xbar[k + 1],
         ));
+        let mut objective = merit;
         if projected {
-            let p = params.scalars();
-            let mut x = state.to_array();
-            for k in 0..15usize {
-                x = ObstacleUnicycle::step(&x, &self.moves[k.min(2usize)], &p);
-                states[k] = ObstacleUnicycleState::from_array(x);
-            }
-        }
-        let objective = if projected {
             operations += ObstacleUnicycle::OBJECTIVE_OPERATIONS;
-            Self::objective(state, &self.moves, reference, params)
-        } else {
-            merit
-        };
+            let (value, predicted) = Self::predict(
+                state,
+                &self.moves,
+                reference,
+                params,
+            );
+            objective = value;
+            states = predicted.map(ObstacleUnicycleState::from_array);
+        }
         let slacks: [T; 0usize] = if true {
             let z0 = self.nominal_point();
             ::core::array::from_fn(|s| z0[6usize + s])
@@ -6529,9 +6541,9 @@ impl ObstacleUnicycleExact {
         Self::default()
     }
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing) and one prediction, counted in the macro (a penalty
-    /// over an array for one entry).
-    pub const GENERATED_OPERATIONS: usize = 17204usize;
+    /// derivatives, condensing), counted in the macro (a penalty over an array for
+    /// one entry).
+    pub const GENERATED_OPERATIONS: usize = 16289usize;
     /// Arithmetic operations of one adjoint gradient with the objective (the
     /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
     pub const GRADIENT_OPERATIONS: usize = 5238usize;
@@ -8971,13 +8983,27 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
         reference: &ObstacleUnicycleExactReference<T>,
         params: &ObstacleUnicycleExactParams<T>,
     ) -> T {
+        Self::predict(state, moves, reference, params).0
+    }
+    /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
+    /// that `objective` alone stores none).
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    #[inline(always)]
+    fn predict(
+        state: &ObstacleUnicycleExactState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &ObstacleUnicycleExactReference<T>,
+        params: &ObstacleUnicycleExactParams<T>,
+    ) -> (T, [[T; 3usize]; 15usize]) {
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         let mut cost = <T as ::mpc_runtime::Real>::ZERO;
         let mut x = state.to_array();
+        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
         for k in 0..15usize {
             x = ObstacleUnicycleExact::step(&x, &moves[k.min(2usize)], &p);
+            states[k] = x;
             let obs = ObstacleUnicycleExact::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
@@ -9004,7 +9030,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
                 += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
                     + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
         }
-        cost
+        (cost, states)
     }
     /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
     /// where the objective is differentiable (a soft bound exactly at its limit takes
@@ -9386,20 +9412,18 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
         let mut states: [ObstacleUnicycleExactState<T>; 15usize] = ::core::array::from_fn(|
             k|
         ObstacleUnicycleExactState::from_array(self.xbar[k + 1]));
+        let mut objective = merit;
         if projected {
-            let p = params.scalars();
-            let mut x = state.to_array();
-            for k in 0..15usize {
-                x = ObstacleUnicycleExact::step(&x, &self.moves[k.min(2usize)], &p);
-                states[k] = ObstacleUnicycleExactState::from_array(x);
-            }
-        }
-        let objective = if projected {
             operations += ObstacleUnicycleExact::OBJECTIVE_OPERATIONS;
-            Self::objective(state, &self.moves, reference, params)
-        } else {
-            merit
-        };
+            let (value, predicted) = Self::predict(
+                state,
+                &self.moves,
+                reference,
+                params,
+            );
+            objective = value;
+            states = predicted.map(ObstacleUnicycleExactState::from_array);
+        }
         let slacks: [T; 0usize] = if true {
             let z0 = self.nominal_point();
             ::core::array::from_fn(|s| z0[6usize + s])

@@ -1190,9 +1190,9 @@ impl Quadrotor {
         Self::default()
     }
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing) and one prediction, counted in the macro (a penalty
-    /// over an array for one entry).
-    pub const GENERATED_OPERATIONS: usize = 23169usize;
+    /// derivatives, condensing), counted in the macro (a penalty over an array for
+    /// one entry).
+    pub const GENERATED_OPERATIONS: usize = 19769usize;
     /// Arithmetic operations of one adjoint gradient with the objective (the
     /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
     pub const GRADIENT_OPERATIONS: usize = 15168usize;
@@ -2994,13 +2994,27 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
         reference: &QuadrotorReference<T>,
         params: &QuadrotorParams<T>,
     ) -> T {
+        Self::predict(state, moves, reference, params).0
+    }
+    /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
+    /// that `objective` alone stores none).
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    #[inline(always)]
+    fn predict(
+        state: &QuadrotorState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &QuadrotorReference<T>,
+        params: &QuadrotorParams<T>,
+    ) -> (T, [[T; 6usize]; 20usize]) {
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         let mut cost = <T as ::mpc_runtime::Real>::ZERO;
         let mut x = state.to_array();
+        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 20usize];
         for k in 0..20usize {
             x = Quadrotor::step(&x, &moves[k.min(2usize)], &p);
+            states[k] = x;
             let obs = Quadrotor::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(20.0) * e * e;
@@ -3045,7 +3059,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
                 += <T as ::mpc_runtime::Scalar>::constant(0.05) * e * e
                     + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
         }
-        cost
+        (cost, states)
     }
     /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
     /// where the objective is differentiable (a soft bound exactly at its limit takes
@@ -3480,20 +3494,18 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
         let mut states: [QuadrotorState<T>; 20usize] = ::core::array::from_fn(|k| QuadrotorState::from_array(
             self.xbar[k + 1],
         ));
+        let mut objective = merit;
         if projected {
-            let p = params.scalars();
-            let mut x = state.to_array();
-            for k in 0..20usize {
-                x = Quadrotor::step(&x, &self.moves[k.min(2usize)], &p);
-                states[k] = QuadrotorState::from_array(x);
-            }
-        }
-        let objective = if projected {
             operations += Quadrotor::OBJECTIVE_OPERATIONS;
-            Self::objective(state, &self.moves, reference, params)
-        } else {
-            merit
-        };
+            let (value, predicted) = Self::predict(
+                state,
+                &self.moves,
+                reference,
+                params,
+            );
+            objective = value;
+            states = predicted.map(QuadrotorState::from_array);
+        }
         let slacks: [T; 40usize] = if false {
             let z0 = self.nominal_point();
             ::core::array::from_fn(|s| z0[6usize + s])

@@ -365,9 +365,9 @@ impl SoftCircle {
         Self::default()
     }
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing) and one prediction, counted in the macro (a penalty
-    /// over an array for one entry).
-    pub const GENERATED_OPERATIONS: usize = 548usize;
+    /// derivatives, condensing), counted in the macro (a penalty over an array for
+    /// one entry).
+    pub const GENERATED_OPERATIONS: usize = 500usize;
     /// Arithmetic operations of one adjoint gradient with the objective (the
     /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
     pub const GRADIENT_OPERATIONS: usize = 588usize;
@@ -1256,13 +1256,27 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
         reference: &SoftCircleReference<T>,
         params: &SoftCircleParams<T>,
     ) -> T {
+        Self::predict(state, moves, reference, params).0
+    }
+    /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
+    /// that `objective` alone stores none).
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    #[inline(always)]
+    fn predict(
+        state: &SoftCircleState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &SoftCircleReference<T>,
+        params: &SoftCircleParams<T>,
+    ) -> (T, [[T; 2usize]; 12usize]) {
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         let mut cost = <T as ::mpc_runtime::Real>::ZERO;
         let mut x = state.to_array();
+        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 12usize];
         for k in 0..12usize {
             x = SoftCircle::step(&x, &moves[k.min(2usize)], &p);
+            states[k] = x;
             let obs = SoftCircle::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
@@ -1292,7 +1306,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
                 += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
                     + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
         }
-        cost
+        (cost, states)
     }
     /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
     /// where the objective is differentiable (a soft bound exactly at its limit takes
@@ -1609,20 +1623,18 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
         let mut states: [SoftCircleState<T>; 12usize] = ::core::array::from_fn(|k| SoftCircleState::from_array(
             self.xbar[k + 1],
         ));
+        let mut objective = merit;
         if projected {
-            let p = params.scalars();
-            let mut x = state.to_array();
-            for k in 0..12usize {
-                x = SoftCircle::step(&x, &self.moves[k.min(2usize)], &p);
-                states[k] = SoftCircleState::from_array(x);
-            }
-        }
-        let objective = if projected {
             operations += SoftCircle::OBJECTIVE_OPERATIONS;
-            Self::objective(state, &self.moves, reference, params)
-        } else {
-            merit
-        };
+            let (value, predicted) = Self::predict(
+                state,
+                &self.moves,
+                reference,
+                params,
+            );
+            objective = value;
+            states = predicted.map(SoftCircleState::from_array);
+        }
         let slacks: [T; 12usize] = if true {
             let z0 = self.nominal_point();
             ::core::array::from_fn(|s| z0[6usize + s])

@@ -564,9 +564,9 @@ impl Unicycle {
         Self::default()
     }
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing) and one prediction, counted in the macro (a penalty
-    /// over an array for one entry).
-    pub const GENERATED_OPERATIONS: usize = 5357usize;
+    /// derivatives, condensing), counted in the macro (a penalty over an array for
+    /// one entry).
+    pub const GENERATED_OPERATIONS: usize = 4442usize;
     /// Arithmetic operations of one adjoint gradient with the objective (the
     /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
     pub const GRADIENT_OPERATIONS: usize = 3183usize;
@@ -3280,13 +3280,27 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
         reference: &UnicycleReference<T>,
         params: &UnicycleParams<T>,
     ) -> T {
+        Self::predict(state, moves, reference, params).0
+    }
+    /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
+    /// that `objective` alone stores none).
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    #[inline(always)]
+    fn predict(
+        state: &UnicycleState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &UnicycleReference<T>,
+        params: &UnicycleParams<T>,
+    ) -> (T, [[T; 3usize]; 15usize]) {
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         let mut cost = <T as ::mpc_runtime::Real>::ZERO;
         let mut x = state.to_array();
+        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
         for k in 0..15usize {
             x = Unicycle::step(&x, &moves[k.min(2usize)], &p);
+            states[k] = x;
             let obs = Unicycle::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
@@ -3312,7 +3326,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
                 += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
                     + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
         }
-        cost
+        (cost, states)
     }
     /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
     /// where the objective is differentiable (a soft bound exactly at its limit takes
@@ -3632,20 +3646,18 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
         let mut states: [UnicycleState<T>; 15usize] = ::core::array::from_fn(|k| UnicycleState::from_array(
             self.xbar[k + 1],
         ));
+        let mut objective = merit;
         if projected {
-            let p = params.scalars();
-            let mut x = state.to_array();
-            for k in 0..15usize {
-                x = Unicycle::step(&x, &self.moves[k.min(2usize)], &p);
-                states[k] = UnicycleState::from_array(x);
-            }
-        }
-        let objective = if projected {
             operations += Unicycle::OBJECTIVE_OPERATIONS;
-            Self::objective(state, &self.moves, reference, params)
-        } else {
-            merit
-        };
+            let (value, predicted) = Self::predict(
+                state,
+                &self.moves,
+                reference,
+                params,
+            );
+            objective = value;
+            states = predicted.map(UnicycleState::from_array);
+        }
         let slacks: [T; 0usize] = if false {
             let z0 = self.nominal_point();
             ::core::array::from_fn(|s| z0[6usize + s])
@@ -4311,9 +4323,9 @@ impl UnicycleLooped {
         Self::default()
     }
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing) and one prediction, counted in the macro (a penalty
-    /// over an array for one entry).
-    pub const GENERATED_OPERATIONS: usize = 7169usize;
+    /// derivatives, condensing), counted in the macro (a penalty over an array for
+    /// one entry).
+    pub const GENERATED_OPERATIONS: usize = 6254usize;
     /// Arithmetic operations of one adjoint gradient with the objective (the
     /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
     pub const GRADIENT_OPERATIONS: usize = 3183usize;
@@ -5473,13 +5485,27 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
         reference: &UnicycleLoopedReference<T>,
         params: &UnicycleLoopedParams<T>,
     ) -> T {
+        Self::predict(state, moves, reference, params).0
+    }
+    /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
+    /// that `objective` alone stores none).
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    #[inline(always)]
+    fn predict(
+        state: &UnicycleLoopedState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &UnicycleLoopedReference<T>,
+        params: &UnicycleLoopedParams<T>,
+    ) -> (T, [[T; 3usize]; 15usize]) {
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         let mut cost = <T as ::mpc_runtime::Real>::ZERO;
         let mut x = state.to_array();
+        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
         for k in 0..15usize {
             x = UnicycleLooped::step(&x, &moves[k.min(2usize)], &p);
+            states[k] = x;
             let obs = UnicycleLooped::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
@@ -5505,7 +5531,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
                 += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
                     + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
         }
-        cost
+        (cost, states)
     }
     /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
     /// where the objective is differentiable (a soft bound exactly at its limit takes
@@ -5825,20 +5851,18 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
         let mut states: [UnicycleLoopedState<T>; 15usize] = ::core::array::from_fn(|k| UnicycleLoopedState::from_array(
             self.xbar[k + 1],
         ));
+        let mut objective = merit;
         if projected {
-            let p = params.scalars();
-            let mut x = state.to_array();
-            for k in 0..15usize {
-                x = UnicycleLooped::step(&x, &self.moves[k.min(2usize)], &p);
-                states[k] = UnicycleLoopedState::from_array(x);
-            }
-        }
-        let objective = if projected {
             operations += UnicycleLooped::OBJECTIVE_OPERATIONS;
-            Self::objective(state, &self.moves, reference, params)
-        } else {
-            merit
-        };
+            let (value, predicted) = Self::predict(
+                state,
+                &self.moves,
+                reference,
+                params,
+            );
+            objective = value;
+            states = predicted.map(UnicycleLoopedState::from_array);
+        }
         let slacks: [T; 0usize] = if false {
             let z0 = self.nominal_point();
             ::core::array::from_fn(|s| z0[6usize + s])

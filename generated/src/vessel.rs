@@ -3011,9 +3011,9 @@ impl Vessel {
         Self::default()
     }
     /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing) and one prediction, counted in the macro (a penalty
-    /// over an array for one entry).
-    pub const GENERATED_OPERATIONS: usize = 71436usize;
+    /// derivatives, condensing), counted in the macro (a penalty over an array for
+    /// one entry).
+    pub const GENERATED_OPERATIONS: usize = 63036usize;
     /// Arithmetic operations of one adjoint gradient with the objective (the
     /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
     pub const GRADIENT_OPERATIONS: usize = 55748usize;
@@ -4702,13 +4702,27 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
         reference: &VesselReference<T>,
         params: &VesselParams<T>,
     ) -> T {
+        Self::predict(state, moves, reference, params).0
+    }
+    /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
+    /// that `objective` alone stores none).
+    #[allow(clippy::all, unused_variables, unused_mut)]
+    #[inline(always)]
+    fn predict(
+        state: &VesselState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &VesselReference<T>,
+        params: &VesselParams<T>,
+    ) -> (T, [[T; 6usize]; 25usize]) {
         let p = params.scalars();
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         let mut cost = <T as ::mpc_runtime::Real>::ZERO;
         let mut x = state.to_array();
+        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 25usize];
         for k in 0..25usize {
             x = Vessel::step(&x, &moves[k.min(2usize)], &p);
+            states[k] = x;
             let obs = Vessel::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
@@ -4744,7 +4758,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
                 += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
                     + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
         }
-        cost
+        (cost, states)
     }
     /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
     /// where the objective is differentiable (a soft bound exactly at its limit takes
@@ -5127,20 +5141,18 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
         let mut states: [VesselState<T>; 25usize] = ::core::array::from_fn(|k| VesselState::from_array(
             self.xbar[k + 1],
         ));
+        let mut objective = merit;
         if projected {
-            let p = params.scalars();
-            let mut x = state.to_array();
-            for k in 0..25usize {
-                x = Vessel::step(&x, &self.moves[k.min(2usize)], &p);
-                states[k] = VesselState::from_array(x);
-            }
-        }
-        let objective = if projected {
             operations += Vessel::OBJECTIVE_OPERATIONS;
-            Self::objective(state, &self.moves, reference, params)
-        } else {
-            merit
-        };
+            let (value, predicted) = Self::predict(
+                state,
+                &self.moves,
+                reference,
+                params,
+            );
+            objective = value;
+            states = predicted.map(VesselState::from_array);
+        }
         let slacks: [T; 50usize] = if false {
             let z0 = self.nominal_point();
             ::core::array::from_fn(|s| z0[6usize + s])

@@ -918,8 +918,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
     let reference = type_name(model, "Reference");
     let step = type_name(model, "Step");
     let condense = &cond.per_solve;
-    let generated_ops =
-        np * per_stage_model_ops + cond.operations + 2 * nuc * nuc + np * f.step.operations;
+    let generated_ops = np * per_stage_model_ops + cond.operations + 2 * nuc * nuc;
     // The adjoint gradient: the forward pass with the step's Jacobians and the penalties'
     // gradients, and the backward sweep (counted dense: the Jacobians' transposes times the
     // costate, the observed quantities' weighted errors), then the moves' terms.
@@ -1114,8 +1113,8 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
             }
 
             /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-            /// derivatives, condensing) and one prediction, counted in the macro (a penalty
-            /// over an array for one entry).
+            /// derivatives, condensing), counted in the macro (a penalty over an array for
+            /// one entry).
             pub const GENERATED_OPERATIONS: usize = #generated_ops;
 
             /// Arithmetic operations of one adjoint gradient with the objective (the
@@ -1323,13 +1322,23 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
             /// violations), and the penalties summed over their arrays' entries.
             #[allow(clippy::all, unused_variables, unused_mut)]
             pub fn objective(state: &#state<T>, moves: &[[T; #nu]; #nc], reference: &#reference<T>, params: &#params<T>) -> T {
+                Self::predict(state, moves, reference, params).0
+            }
+
+            /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
+            /// that `objective` alone stores none).
+            #[allow(clippy::all, unused_variables, unused_mut)]
+            #[inline(always)]
+            fn predict(state: &#state<T>, moves: &[[T; #nu]; #nc], reference: &#reference<T>, params: &#params<T>) -> (T, [[T; #ns]; #np]) {
                 let p = params.scalars();
                 let uref = reference.input.to_array();
                 let uprev = reference.previous_input.to_array();
                 let mut cost = #zero;
                 let mut x = state.to_array();
+                let mut states = [[#zero; #ns]; #np];
                 for k in 0..#np {
                     x = #name::step(&x, &moves[k.min(#last_move)], &p);
+                    states[k] = x;
                     let obs = #name::observed(&x, &p);
                     #stage_cost
                     if k + 1 == #np {
@@ -1338,7 +1347,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                     #penalty_cost
                 }
                 #move_cost
-                cost
+                (cost, states)
             }
 
             /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
@@ -1561,20 +1570,13 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 // projection moved it.
                 let projected = bound_projection != #zero || !#line_search;
                 let mut states: [#state<T>; #np] = ::core::array::from_fn(|k| #state::from_array(self.xbar[k + 1]));
+                let mut objective = merit;
                 if projected {
-                    let p = params.scalars();
-                    let mut x = state.to_array();
-                    for k in 0..#np {
-                        x = #name::step(&x, &self.moves[k.min(#last_move)], &p);
-                        states[k] = #state::from_array(x);
-                    }
-                }
-                let objective = if projected {
                     operations += #name::OBJECTIVE_OPERATIONS;
-                    Self::objective(state, &self.moves, reference, params)
-                } else {
-                    merit
-                };
+                    let (value, predicted) = Self::predict(state, &self.moves, reference, params);
+                    objective = value;
+                    states = predicted.map(#state::from_array);
+                }
                 let slacks: [T; #nsoft] = if #line_search {
                     let z0 = self.nominal_point();
                     ::core::array::from_fn(|s| z0[#nuc + s])
