@@ -954,10 +954,11 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
     // Without soft rows, the KKT residual at a point needs only the objective's gradient
     // there (the box and the increment rows do not move with the linearisation): after a
     // step short enough for the Newton model to have been accurate, the SQP checks that
-    // first, by the adjoint, and linearises only if the point is not optimal yet. "Short":
-    // at most 100 sqrt(tol) relative, measured on the re-planner's scenario-A solves
-    // (callgrind, `solve_loop replanner`): 58.6 million instructions without the check, 55.0
-    // with 1 sqrt(tol), 53.3 with 10, 52.4 with 100, 54.6 with 1,000, 61.8 checking always.
+    // first, by the adjoint, and if the point is not optimal yet takes one more QP on the
+    // same Hessian with that gradient. "Short": at most 100 sqrt(tol) relative, measured on
+    // the re-planner's benchmark solves (callgrind, `solve_loop replanner`, instructions a
+    // solve): 18,800 with 10 sqrt(tol), 17,400 with 100, 17,800 with 1,000 and checking
+    // always (from the shifted moves, before the reused Hessian, 100 was also the best).
     let gradient_first_step = constant(&quote!(T), 100.0 * tol.sqrt());
     let gradient_first = (nsoft == 0 && line_search).then(|| {
         let tol = constant(&quote!(T), tol);
