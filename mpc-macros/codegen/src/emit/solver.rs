@@ -700,7 +700,14 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
             }
         });
     }
-    let penalty_ops: usize = f.penalties.iter().map(|pf| pf.code.operations).sum();
+    // The penalties' operations, one entry each, in one of their functions.
+    let penalties_ops = |code: fn(&super::PenaltyFunction) -> &super::code::StraightLine| {
+        f.penalties
+            .iter()
+            .map(|pf| code(pf).operations)
+            .sum::<usize>()
+    };
+    let penalty_ops = penalties_ops(|pf| &pf.code);
     let per_stage_model_ops = if qp_mode {
         f.step.operations
     } else {
@@ -926,20 +933,11 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
     let gradient_ops = np
         * (f.linearize.operations
             + f.observe.operations
-            + f.penalties
-                .iter()
-                .map(|pf| pf.gradient.operations)
-                .sum::<usize>()
+            + penalties_ops(|pf| &pf.gradient)
             + 2 * (ns * ns + ns * nu + nobs * ns + nobs))
         + 8 * nuc;
     let objective_ops = np
-        * (f.step.operations
-            + f.observed.operations
-            + f.penalties
-                .iter()
-                .map(|pf| pf.value.operations)
-                .sum::<usize>()
-            + 3 * nobs)
+        * (f.step.operations + f.observed.operations + penalties_ops(|pf| &pf.value) + 3 * nobs)
         + 6 * nuc;
     let last_move = nc - 1;
     let loop_note = if unroll {
