@@ -2960,10 +2960,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
             merit = trial_merit;
             if !linearised {
                 operations += AsrReplanner::GENERATED_OPERATIONS;
-            }
-            if !linearised && self.linearize_at(state, reference, params).is_err() {
-                self.solver.restore_warm_start(&warm);
-                return Err(SolveError::ModelNonFinite);
+                if self.linearize_at(state, reference, params).is_err() {
+                    self.solver.restore_warm_start(&warm);
+                    return Err(SolveError::ModelNonFinite);
+                }
             }
             hessian_reused = false;
         }

@@ -5197,10 +5197,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Bicycle<T> {
             merit = trial_merit;
             if !linearised {
                 operations += Bicycle::GENERATED_OPERATIONS;
-            }
-            if !linearised && self.linearize_at(state, reference, params).is_err() {
-                self.solver.restore_warm_start(&warm);
-                return Err(SolveError::ModelNonFinite);
+                if self.linearize_at(state, reference, params).is_err() {
+                    self.solver.restore_warm_start(&warm);
+                    return Err(SolveError::ModelNonFinite);
+                }
             }
         }
         let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;

@@ -4659,10 +4659,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DiffDrive<T> {
             merit = trial_merit;
             if !linearised {
                 operations += DiffDrive::GENERATED_OPERATIONS;
-            }
-            if !linearised && self.linearize_at(state, reference, params).is_err() {
-                self.solver.restore_warm_start(&warm);
-                return Err(SolveError::ModelNonFinite);
+                if self.linearize_at(state, reference, params).is_err() {
+                    self.solver.restore_warm_start(&warm);
+                    return Err(SolveError::ModelNonFinite);
+                }
             }
         }
         let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;

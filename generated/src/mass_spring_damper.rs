@@ -6984,10 +6984,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
             merit = trial_merit;
             if !linearised {
                 operations += MassSpringDamper::GENERATED_OPERATIONS;
-            }
-            if !linearised && self.linearize_at(state, reference, params).is_err() {
-                self.solver.restore_warm_start(&warm);
-                return Err(SolveError::ModelNonFinite);
+                if self.linearize_at(state, reference, params).is_err() {
+                    self.solver.restore_warm_start(&warm);
+                    return Err(SolveError::ModelNonFinite);
+                }
             }
         }
         let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;

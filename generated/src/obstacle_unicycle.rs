@@ -5482,10 +5482,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
             merit = trial_merit;
             if !linearised {
                 operations += ObstacleUnicycle::GENERATED_OPERATIONS;
-            }
-            if !linearised && self.linearize_at(state, reference, params).is_err() {
-                self.solver.restore_warm_start(&warm);
-                return Err(SolveError::ModelNonFinite);
+                if self.linearize_at(state, reference, params).is_err() {
+                    self.solver.restore_warm_start(&warm);
+                    return Err(SolveError::ModelNonFinite);
+                }
             }
             hessian_reused = false;
         }
@@ -9383,10 +9383,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
             merit = trial_merit;
             if !linearised {
                 operations += ObstacleUnicycleExact::GENERATED_OPERATIONS;
-            }
-            if !linearised && self.linearize_at(state, reference, params).is_err() {
-                self.solver.restore_warm_start(&warm);
-                return Err(SolveError::ModelNonFinite);
+                if self.linearize_at(state, reference, params).is_err() {
+                    self.solver.restore_warm_start(&warm);
+                    return Err(SolveError::ModelNonFinite);
+                }
             }
             hessian_reused = false;
         }

@@ -3618,10 +3618,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
             merit = trial_merit;
             if !linearised {
                 operations += Unicycle::GENERATED_OPERATIONS;
-            }
-            if !linearised && self.linearize_at(state, reference, params).is_err() {
-                self.solver.restore_warm_start(&warm);
-                return Err(SolveError::ModelNonFinite);
+                if self.linearize_at(state, reference, params).is_err() {
+                    self.solver.restore_warm_start(&warm);
+                    return Err(SolveError::ModelNonFinite);
+                }
             }
         }
         let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
@@ -5823,10 +5823,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
             merit = trial_merit;
             if !linearised {
                 operations += UnicycleLooped::GENERATED_OPERATIONS;
-            }
-            if !linearised && self.linearize_at(state, reference, params).is_err() {
-                self.solver.restore_warm_start(&warm);
-                return Err(SolveError::ModelNonFinite);
+                if self.linearize_at(state, reference, params).is_err() {
+                    self.solver.restore_warm_start(&warm);
+                    return Err(SolveError::ModelNonFinite);
+                }
             }
         }
         let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;

@@ -1540,12 +1540,12 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                     merit = trial_merit;
                     if !linearised {
                         operations += #name::GENERATED_OPERATIONS;
-                    }
-                    if !linearised && self.linearize_at(state, reference, params).is_err() {
-                        // The point's linearisation is lost: report it, and leave the
-                        // controller as it was before this step.
-                        self.solver.restore_warm_start(&warm);
-                        return Err(SolveError::ModelNonFinite);
+                        if self.linearize_at(state, reference, params).is_err() {
+                            // The point's linearisation is lost: report it, and leave the
+                            // controller as it was before this step.
+                            self.solver.restore_warm_start(&warm);
+                            return Err(SolveError::ModelNonFinite);
+                        }
                     }
                     #reuse_reset
                 }
