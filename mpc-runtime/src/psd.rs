@@ -137,6 +137,40 @@ fn floor_2<T: Real, const L: usize>(packed: &[T; L], floor: T) -> [T; L] {
     out
 }
 
+/// Whether the leading `K x K` block of `h` has an eigenvalue below [`RELATIVE_FLOOR`] times
+/// its largest entry, so that [`convexify_block`] would raise it: the Cholesky factorisation
+/// of the block minus that floor fails (a NaN counts as indefinite).
+pub fn indefinite_block<T: Real, const N: usize, const K: usize>(h: &[[T; N]; N]) -> bool {
+    let mut scale = T::ZERO;
+    for a in 0..K {
+        for b in 0..=a {
+            scale = scale.max(h[a][b].abs());
+        }
+    }
+    let floor = T::from_f64(RELATIVE_FLOOR) * scale;
+    let mut l = [[T::ZERO; K]; K];
+    for j in 0..K {
+        let mut d = h[j][j] - floor;
+        for k in 0..j {
+            d -= l[j][k] * l[j][k];
+        }
+        // Not positive, or NaN.
+        if d <= T::ZERO || d.is_nan() {
+            return true;
+        }
+        let d = d.sqrt();
+        l[j][j] = d;
+        for i in j + 1..K {
+            let mut s = h[i][j];
+            for k in 0..j {
+                s -= l[i][k] * l[j][k];
+            }
+            l[i][j] = s / d;
+        }
+    }
+    false
+}
+
 /// The eigenvalue floor of [`convexify_block`], relative to the block's largest entry.
 pub const RELATIVE_FLOOR: f64 = 1e-6;
 

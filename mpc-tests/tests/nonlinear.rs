@@ -458,6 +458,62 @@ fn semidefinite_parts_match_an_eigendecomposition() {
     );
 }
 
+/// `psd::indefinite_block` (which sends the exact-Hessian SQP to its Gauss-Newton terms)
+/// against nalgebra's eigenvalues: indefinite exactly when the block's smallest eigenvalue is
+/// below `RELATIVE_FLOOR` times its largest entry (cases within 1e-9 of that line are
+/// skipped), only the leading block counting.
+#[test]
+fn indefinite_blocks_are_the_ones_with_an_eigenvalue_below_the_floor() {
+    use mpc_runtime::psd::{RELATIVE_FLOOR, indefinite_block};
+    use nalgebra::DMatrix;
+    let mut runner = TestRunner::new(config::cases(2000));
+    let counts = std::cell::Cell::new([0usize; 2]);
+    runner
+        .run(
+            &(prop::collection::vec(-1.0..1.0f64, 16), 0.0..3.0f64),
+            |(v, shift)| {
+                // A 3 x 3 block with eigenvalues spread around zero, inside a 4 x 4 matrix
+                // whose last row and column must not count.
+                let b = DMatrix::from_fn(3, 3, |i, j| v[i * 3 + j]);
+                let a = &b * b.transpose() - DMatrix::identity(3, 3) * (shift * shift * 0.5);
+                let mut h = [[0.0f64; 4]; 4];
+                for i in 0..3 {
+                    for j in 0..3 {
+                        h[i][j] = a[(i, j)];
+                    }
+                }
+                h[3][3] = -100.0 * v[15].abs();
+                h[3][0] = 50.0;
+                h[0][3] = 50.0;
+                let floor = RELATIVE_FLOOR * a.abs().max();
+                let smallest = a.clone().symmetric_eigen().eigenvalues.min();
+                prop_assume!((smallest - floor).abs() > 1e-9);
+                let got = indefinite_block::<f64, 4, 3>(&h);
+                prop_assert_eq!(
+                    got,
+                    smallest < floor,
+                    "smallest eigenvalue {}, floor {}",
+                    smallest,
+                    floor
+                );
+                let mut c = counts.get();
+                c[usize::from(got)] += 1;
+                counts.set(c);
+                Ok(())
+            },
+        )
+        .unwrap();
+    let [definite, indefinite] = counts.get();
+    assert!(
+        indefinite > 100 && definite > 100,
+        "{indefinite} indefinite, {definite} definite"
+    );
+    assert!(indefinite_block::<f64, 2, 2>(&[
+        [f64::NAN, 0.0],
+        [0.0, 1.0]
+    ]));
+}
+
 /// The Hessian `check` compares: the QP's move block against central differences of the
 /// emitted gradient, where the latter is positive definite (there the eigenvalue floor
 /// leaves the exact Hessian alone): `(compared, worst relative difference)`.

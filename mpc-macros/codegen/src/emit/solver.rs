@@ -1073,6 +1073,47 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
     let convexify = layout
         .exact_hessian
         .then(|| quote!(#rt::psd::convexify_block::<T, #n, #nuc, #pairs>(&mut self.qp.h);));
+    // Where the exact Hessian's move block is indefinite, the condensing runs again on the
+    // Gauss-Newton terms: the model's curvature entries zeroed, each stage's penalty Hessian
+    // clipped to its semidefinite part. A floored indefinite block gives steps the line
+    // search cuts to little progress: on `ObstacleUnicycleExact` against the witness, 17 of
+    // 200 cases stopped at the 200-iteration cap without this and 1 with it (mean
+    // iterations 17.1 and 11.7; Gauss-Newton alone 23.2).
+    let condense_step = if layout.exact_hessian {
+        let (jac_from, obs_from) = (f.jacobian.1.len(), f.observe_jacobian.1.len());
+        let clip: TokenStream = f
+            .penalties
+            .iter()
+            .enumerate()
+            .map(|(j, pf)| {
+                let fh = format_ident!("pen{}_h", j);
+                let na = pf.args.len();
+                let nh = na * (na + 1) / 2;
+                quote!(self.#fh[k] = #rt::psd::clip_psd::<T, #na, #nh>(&self.#fh[k]);)
+            })
+            .collect();
+        quote! {
+            let mut gauss_newton = false;
+            loop {
+                #condense
+                if gauss_newton || !#rt::psd::indefinite_block::<T, #n, #nuc>(&self.qp.h) {
+                    break;
+                }
+                gauss_newton = true;
+                for k in 0..#np {
+                    for i in #jac_from..#nj {
+                        self.jac[k][i] = #zero;
+                    }
+                    for i in #obs_from..#noj {
+                        self.obs_jac[k][i] = #zero;
+                    }
+                    #clip
+                }
+            }
+        }
+    } else {
+        quote!(#condense)
+    };
     let fields = quote! {
         qp: #rt::qp::QpProblem<T, #n, #m>,
         solver: #solver_type,
@@ -1246,7 +1287,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 if !finite_model {
                     return Err(#rt::mpc::SolveError::ModelNonFinite);
                 }
-                #condense
+                #condense_step
                 #convexify
                 // The QP's linear term: the objective's gradient at ubar (the condensing's
                 // sums) minus H ubar.
