@@ -133,7 +133,7 @@ fn panoc(
     let problem = Problem::new(&bounds, gradient, cost);
     let mut optimizer = PANOCOptimizer::new(problem, cache).with_max_iter(PANOC_MAX_ITER);
     let previous = r.previous_moves.map(|m| m.r);
-    let mut u: [f64; 2] = std::array::from_fn(|j| previous[start.source(j, 2)]);
+    let mut u: [f64; 2] = std::array::from_fn(|j| previous[start.source(j, AsrReplanner::MOVES)]);
     let converged = optimizer
         .solve(&mut u)
         .is_ok_and(|s| s.exit_status() == ExitStatus::Converged);

@@ -2539,7 +2539,14 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
                 >(&self.pen0_h[k]);
             }
         }
-        ::mpc_runtime::psd::convexify_block::<T, 2usize, 2usize, 3usize>(&mut self.qp.h);
+        if gauss_newton {
+            ::mpc_runtime::psd::convexify_block::<
+                T,
+                2usize,
+                2usize,
+                3usize,
+            >(&mut self.qp.h);
+        }
         for a in 0..2usize {
             let mut s = <T as ::mpc_runtime::Real>::ZERO;
             for b in 0..2usize {
@@ -2933,7 +2940,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
         let mut converged = false;
         let mut hessian_reused = false;
         loop {
-            if true && iterations > 0 {
+            if true && iterations > 0 && !hessian_reused {
                 let z0 = self.nominal_point();
                 kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
                 if kkt <= <T as ::mpc_runtime::Scalar>::constant(0.00000001) {

@@ -5351,7 +5351,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
         let mut converged = false;
         let mut hessian_reused = false;
         loop {
-            if true && iterations > 0 {
+            if true && iterations > 0 && !hessian_reused {
                 let z0 = self.nominal_point();
                 kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
                 if kkt <= <T as ::mpc_runtime::Scalar>::constant(0.000000001) {
@@ -8857,12 +8857,14 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
                 >(&self.pen0_h[k]);
             }
         }
-        ::mpc_runtime::psd::convexify_block::<
-            T,
-            6usize,
-            6usize,
-            21usize,
-        >(&mut self.qp.h);
+        if gauss_newton {
+            ::mpc_runtime::psd::convexify_block::<
+                T,
+                6usize,
+                6usize,
+                21usize,
+            >(&mut self.qp.h);
+        }
         for a in 0..6usize {
             let mut s = <T as ::mpc_runtime::Real>::ZERO;
             for b in 0..6usize {
@@ -9288,7 +9290,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
         let mut converged = false;
         let mut hessian_reused = false;
         loop {
-            if true && iterations > 0 {
+            if true && iterations > 0 && !hessian_reused {
                 let z0 = self.nominal_point();
                 kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
                 if kkt <= <T as ::mpc_runtime::Scalar>::constant(0.000000001) {

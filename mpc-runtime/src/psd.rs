@@ -176,13 +176,18 @@ pub const RELATIVE_FLOOR: f64 = 1e-6;
 
 /// Makes the leading `K x K` block of a QP's Hessian `h` positive definite: its eigenvalues
 /// below [`RELATIVE_FLOOR`] times its largest entry are raised to that floor
-/// ([`floor_eigenvalues`]). The exact-Hessian SQP's convexification: where the exact Hessian
-/// is positive definite, the QP is its Newton model; elsewhere, a convex one (the caller
+/// ([`floor_eigenvalues`]); a block already above it ([`indefinite_block`] false) is left
+/// as it is. The exact-Hessian SQP's convexification: where the exact Hessian is positive
+/// definite, the QP is its Newton model; elsewhere, a convex one (the caller
 /// forms the QP's linear term from the gradient after this, so the model keeps it).
 /// `L = K (K + 1) / 2`.
 pub fn convexify_block<T: Real, const N: usize, const K: usize, const L: usize>(
     h: &mut [[T; N]; N],
 ) {
+    // Above the floor already: nothing to raise (and no eigendecomposition to pay for).
+    if !indefinite_block::<T, N, K>(h) {
+        return;
+    }
     let mut packed = [T::ZERO; L];
     let mut scale = T::ZERO;
     let mut k = 0;

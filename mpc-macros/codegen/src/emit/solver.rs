@@ -995,16 +995,18 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
         }
     });
     // Only the gradient-first check reuses a Hessian.
-    let (reuse_declare, reuse_reset) = if gradient_first.is_some() {
+    // Right after that step the loop's own KKT check would repeat the one that sent it on.
+    let (reuse_declare, reuse_reset, reuse_checked) = if gradient_first.is_some() {
         (
             quote! {
                 // Whether the QP's Hessian has already served a step since its linearisation.
                 let mut hessian_reused = false;
             },
             quote!(hessian_reused = false;),
+            quote!(&&!hessian_reused),
         )
     } else {
-        (TokenStream::new(), TokenStream::new())
+        (TokenStream::new(), TokenStream::new(), TokenStream::new())
     };
     let tol = constant(&quote!(T), tol);
     let warm_start = super::warm_start(model);
@@ -1069,11 +1071,8 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
             quote!(sens: [[#zero; #nuc]; #ns], hsum: [[#zero; #nuc]; #nuc], gsum: [#zero; #nuc],),
         )
     };
-    // The exact Hessian's condensed move block, made positive definite.
-    let convexify = layout
-        .exact_hessian
-        .then(|| quote!(#rt::psd::convexify_block::<T, #n, #nuc, #pairs>(&mut self.qp.h);));
-    // Where the exact Hessian's move block is indefinite, the condensing runs again on the
+    // The exact Hessian's condensed move block, made positive definite: where it is
+    // indefinite, the condensing runs again on the
     // Gauss-Newton terms: the model's curvature entries zeroed, each stage's penalty Hessian
     // clipped to its semidefinite part. A floored indefinite block gives steps the line
     // search cuts to little progress: on `ObstacleUnicycleExact` against the witness, 17 of
@@ -1109,6 +1108,11 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                     }
                     #clip
                 }
+            }
+            // Positive definite unless the Gauss-Newton terms replaced it: only those can
+            // still have an eigenvalue below the floor.
+            if gauss_newton {
+                #rt::psd::convexify_block::<T, #n, #nuc, #pairs>(&mut self.qp.h);
             }
         }
     } else {
@@ -1288,7 +1292,6 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                     return Err(#rt::mpc::SolveError::ModelNonFinite);
                 }
                 #condense_step
-                #convexify
                 // The QP's linear term: the objective's gradient at ubar (the condensing's
                 // sums) minus H ubar.
                 for a in 0..#nuc {
@@ -1503,7 +1506,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 let mut converged = false;
                 #reuse_declare
                 loop {
-                    if #line_search && iterations > 0 {
+                    if #line_search && iterations > 0 #reuse_checked {
                         let z0 = self.nominal_point();
                         kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
                         if kkt <= #tol {
