@@ -1,12 +1,16 @@
 //! Runs `count` closed-loop steps of one controller, for instruction counts under valgrind:
 //! `valgrind --tool=callgrind target/release/examples/solve_loop <controller> <count>`, with
-//! `<controller>` one of `unicycle`, `unicycle_looped`, `asr`, `asr_unrolled`, `replanner`
-//! (the ASR re-planner on the benchmark's recorded solves: 300 periods of scenario A, then
-//! 300 of B, replayed in order from their recorded warm starts). The difference
+//! `<controller>` one of `unicycle`, `unicycle_looped`, `asr`, `asr_unrolled`, `replanner` and
+//! `tracker` (the ASR re-planner and the ASR tracker (`AsrTrackerRti`) on the benchmarks'
+//! recorded solves: 300 periods of scenario A, then 300 of B, replayed in order from their
+//! recorded warm starts), `mass_spring_damper` (mode `qp`, a soft state bound) and
+//! `obstacle_unicycle` (Gauss-Newton `sqp` past two obstacles). The difference
 //! between two counts divided by the difference in steps is the cost of one step, free of
 //! the machine's timing noise.
 
 use mpc_generated::asr_tracker::*;
+use mpc_generated::mass_spring_damper::*;
+use mpc_generated::obstacle_unicycle::*;
 use mpc_generated::unicycle::*;
 
 fn unicycle<C>(
@@ -43,6 +47,58 @@ fn asr<C>(
         let u = solve(c, x, track);
         x = AsrTracker::step(&x, &u, &[1.0]);
         sum += u[0];
+    }
+    sum
+}
+
+/// The mass-spring-damper steered between set-points 0.5 m apart every 40 steps, so that its
+/// soft speed limit binds on every change.
+fn mass_spring_damper(count: usize) -> f64 {
+    let mut c = MassSpringDamper::new();
+    let (mut x, mut previous, mut sum) = ([0.0, 0.0], 0.0, 0.0);
+    for t in 0..count {
+        let target = if (t / 40) % 2 == 0 { 0.5 } else { -0.5 };
+        let r = MassSpringDamperReference {
+            track: [[target, 0.0]; 30],
+            previous_input: MassSpringDamperInput { f: previous },
+            ..Default::default()
+        };
+        let u = c
+            .solve(&MassSpringDamperState::from_array(x), &r, &Default::default())
+            .map_or(0.0, |s| s.input.f);
+        x = MassSpringDamper::step(&x, &[u], &[]);
+        previous = u;
+        sum += u;
+    }
+    sum
+}
+
+/// The obstacle unicycle along the line y = 0 at 0.5 m/s past two obstacles near it, restarted
+/// every 120 steps.
+fn obstacle_unicycle(count: usize) -> f64 {
+    let mut c = ObstacleUnicycle::new();
+    let mut params = ObstacleUnicycleParams::default();
+    for o in [[2.0, 0.1, 0.3], [4.0, -0.1, 0.3]] {
+        let _ = params
+            .obstacles
+            .push(ObstacleUnicycleObstaclesEntry::from_array(o));
+    }
+    let (mut x, mut sum) = ([0.0, 0.0, 0.0], 0.0);
+    for t in 0..count {
+        if t % 120 == 0 {
+            x = [0.0, 0.0, 0.0];
+            c.reset();
+        }
+        let s0 = 0.05 * (t % 120) as f64;
+        let r = ObstacleUnicycleReference {
+            track: std::array::from_fn(|k| [s0 + 0.05 * (k + 1) as f64, 0.0]),
+            ..Default::default()
+        };
+        let u = c
+            .solve(&ObstacleUnicycleState::from_array(x), &r, &params)
+            .map_or([0.0; 2], |s| s.input.to_array());
+        x = ObstacleUnicycle::step(&x, &u, &[]);
+        sum += u[1];
     }
     sum
 }
@@ -123,6 +179,23 @@ fn main() {
                 })
                 .sum()
         }
+        "tracker" => {
+            // The ASR tracker's solves of the benchmark's periods, replayed.
+            use asr_models::scenario::Scenario;
+            let mut periods = mpc_tests::asr::record(&Scenario::a(), 300);
+            periods.extend(mpc_tests::asr::record(&Scenario::b(), 300));
+            let mut c = Box::new(asr_models::controllers::AsrTrackerRti::new());
+            (0..count)
+                .map(|k| {
+                    let t = &periods[k % periods.len()].track;
+                    c.set_moves(&t.previous_moves);
+                    c.solve(&t.state, &t.reference, &t.params)
+                        .map_or(0.0, |s| s.input.f1)
+                })
+                .sum()
+        }
+        "mass_spring_damper" => mass_spring_damper(count),
+        "obstacle_unicycle" => obstacle_unicycle(count),
         other => panic!("unknown controller {other}"),
     };
     println!("{which}: {count} steps, sum of first inputs {sum}");
