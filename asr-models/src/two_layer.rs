@@ -140,8 +140,9 @@ pub struct Solved<State, Reference, Params, Input, Step> {
     pub reference: Reference,
     /// The run-time parameters.
     pub params: Params,
-    /// The moves the solve started from (the previous period's).
-    pub previous_moves: [Input; 2],
+    /// The moves the solve started from (the previous period's answer as the warm start
+    /// takes it).
+    pub start_moves: [Input; 2],
     /// What it returned.
     pub step: Step,
 }
@@ -328,13 +329,13 @@ impl TwoLayer {
             y: state[1],
             theta: state[2],
         };
-        let previous_moves = self.replanner.moves();
+        let start_moves = self.replanner.start_moves();
         let plan = self.replanner.solve(&pose, &reference, &params)?;
         self.last_replan = Some(Solved {
             state: pose,
             reference,
             params,
-            previous_moves,
+            start_moves,
             step: plan,
         });
         self.previous_r = plan.input.r;
@@ -395,7 +396,7 @@ impl TwoLayer {
         };
         let tracker_state = AsrTrackerRtiState::from_array(*state);
         let tracker_params = self.tracker_params(scenario);
-        let previous_moves = self.tracker.moves();
+        let start_moves = self.tracker.start_moves();
         let clock = Instant::now();
         let solved = self
             .tracker
@@ -412,7 +413,7 @@ impl TwoLayer {
                         state: tracker_state,
                         reference: tracker_reference,
                         params: tracker_params,
-                        previous_moves,
+                        start_moves,
                         step,
                     });
                     self.thrusts = Some((step.moves.map(|m| m.to_array()), 0));

@@ -22,7 +22,7 @@ use asr_models::scenario::Scenario;
 use asr_models::two_layer::TwoLayer;
 use criterion::{Criterion, criterion_group, criterion_main};
 use mpc_runtime::mpc::{Model, WarmStart};
-use mpc_runtime::reference::mpc::{StepData, solve as witness, sqp, start};
+use mpc_runtime::reference::mpc::{StepData, solve as witness, sqp};
 use mpc_tests::asr::{Period, record, replanner_data, tracker_data};
 use optimization_engine::Problem;
 use optimization_engine::constraints::Rectangle;
@@ -79,7 +79,7 @@ fn tracker_step(c: &mut Criterion) {
         b.iter(|| {
             k = (k + 1) % periods.len();
             let t = &periods[k].track;
-            tracker.set_moves(&t.previous_moves);
+            tracker.set_moves(&t.start_moves);
             tracker
                 .solve(
                     black_box(&t.state),
@@ -132,8 +132,9 @@ fn panoc(
     let bounds = Rectangle::new(Some(&lo), Some(&hi));
     let problem = Problem::new(&bounds, gradient, cost);
     let mut optimizer = PANOCOptimizer::new(problem, cache).with_max_iter(PANOC_MAX_ITER);
-    let previous = r.previous_moves.map(|m| m.r);
-    let mut u: [f64; 2] = std::array::from_fn(|j| previous[start.source(j, AsrReplanner::MOVES)]);
+    // The re-planner starts from its previous moves as they were: `start_moves` are those.
+    let mut u = r.start_moves.map(|m| m.r);
+    start.apply(&mut u);
     let converged = optimizer
         .solve(&mut u)
         .is_ok_and(|s| s.exit_status() == ExitStatus::Converged);
@@ -225,7 +226,7 @@ fn replanner_step(c: &mut Criterion) {
         b.iter(|| {
             k = (k + 1) % periods.len();
             let r = &periods[k].replan;
-            replanner.set_moves(&r.previous_moves);
+            replanner.set_moves(&r.start_moves);
             replanner
                 .solve(
                     black_box(&r.state),
@@ -256,7 +257,7 @@ fn replanner_step(c: &mut Criterion) {
         b.iter(|| {
             k = (k + 1) % data.len();
             let d = black_box(&data[k]);
-            sqp::<AsrReplanner>(d, &start::<AsrReplanner>(d), 50, 1e-8).moves[0][0]
+            sqp::<AsrReplanner>(d, &d.start_moves, 50, 1e-8).moves[0][0]
         })
     });
     g.finish();

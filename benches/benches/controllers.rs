@@ -45,7 +45,7 @@ fn asr_steps() -> Vec<Recorded<AsrTrackerState, AsrTrackerReference, [AsrTracker
                 input: Default::default(),
                 previous_input: AsrTrackerInput::from_array(u_prev),
             };
-            let moves = c.moves();
+            let moves = c.start_moves();
             let state = AsrTrackerState::from_array(x);
             let data = StepData {
                 state: x.to_vec(),
@@ -53,7 +53,7 @@ fn asr_steps() -> Vec<Recorded<AsrTrackerState, AsrTrackerReference, [AsrTracker
                 input_reference: vec![0.0; 4],
                 previous_input: u_prev.to_vec(),
                 params: vec![1.0],
-                previous_moves: moves.iter().map(|m| m.to_array().to_vec()).collect(),
+                start_moves: moves.iter().map(|m| m.to_array().to_vec()).collect(),
                 arrays: vec![vec![]],
             };
             let step = c
@@ -86,7 +86,7 @@ fn unicycle_steps() -> Vec<Recorded<UnicycleState, UnicycleReference, [UnicycleI
                 input: Default::default(),
                 previous_input: UnicycleInput::from_array(u_prev),
             };
-            let moves = c.moves();
+            let moves = c.start_moves();
             let state = UnicycleState::from_array(x);
             let data = StepData {
                 state: x.to_vec(),
@@ -94,7 +94,7 @@ fn unicycle_steps() -> Vec<Recorded<UnicycleState, UnicycleReference, [UnicycleI
                 input_reference: vec![0.0; 2],
                 previous_input: u_prev.to_vec(),
                 params: vec![],
-                previous_moves: moves.iter().map(|m| m.to_array().to_vec()).collect(),
+                start_moves: moves.iter().map(|m| m.to_array().to_vec()).collect(),
                 arrays: vec![],
             };
             let step = c
@@ -240,14 +240,18 @@ fn vehicle<C: Model + Controller<f64> + Default>(
             let previous = |v: &Vec<Vec<f64>>, fallback: Vec<f64>| {
                 k.checked_sub(1).map_or(fallback, |j| v[j].clone())
             };
-            let moves = previous(&t.moves, vec![0.0; nu * nc]);
+            let mut start_moves: Vec<Vec<f64>> = previous(&t.moves, vec![0.0; nu * nc])
+                .chunks(nu)
+                .map(|m| m.to_vec())
+                .collect();
+            d.warm_start.apply(&mut start_moves);
             steps.push(StepData {
                 state: t.states[k].clone(),
                 track: vec![setup.goal.to_vec(); d.prediction],
                 input_reference: setup.input_reference.to_vec(),
                 previous_input: previous(&t.inputs, setup.input_reference.to_vec()),
                 params: setup.params.to_vec(),
-                previous_moves: moves.chunks(nu).map(|m| m.to_vec()).collect(),
+                start_moves,
                 arrays: vec![],
             });
         }
@@ -257,7 +261,7 @@ fn vehicle<C: Model + Controller<f64> + Default>(
         .map(|s| {
             (
                 s.track.iter().flatten().copied().collect(),
-                s.previous_moves.iter().flatten().copied().collect(),
+                s.start_moves.iter().flatten().copied().collect(),
             )
         })
         .collect();

@@ -64,7 +64,11 @@ fn mass_spring_damper(count: usize) -> f64 {
             ..Default::default()
         };
         let u = c
-            .solve(&MassSpringDamperState::from_array(x), &r, &Default::default())
+            .solve(
+                &MassSpringDamperState::from_array(x),
+                &r,
+                &Default::default(),
+            )
             .map_or(0.0, |s| s.input.f);
         x = MassSpringDamper::step(&x, &[u], &[]);
         previous = u;
@@ -173,7 +177,7 @@ fn main() {
             (0..count)
                 .map(|k| {
                     let r = &periods[k % periods.len()].replan;
-                    c.set_moves(&r.previous_moves);
+                    c.set_moves(&r.start_moves);
                     c.solve(&r.state, &r.reference, &r.params)
                         .map_or(0.0, |s| s.input.r)
                 })
@@ -188,7 +192,7 @@ fn main() {
             (0..count)
                 .map(|k| {
                     let t = &periods[k % periods.len()].track;
-                    c.set_moves(&t.previous_moves);
+                    c.set_moves(&t.start_moves);
                     c.solve(&t.state, &t.reference, &t.params)
                         .map_or(0.0, |s| s.input.f1)
                 })

@@ -10,6 +10,7 @@ pub struct AsrReplanner<T = f64> {
     qp: ::mpc_runtime::qp::QpProblem<T, 2usize, 0usize>,
     solver: ::mpc_runtime::qp::DenseQpSolver<T, 2usize, 0usize>,
     moves: [[T; 1usize]; 2usize],
+    start: [[T; 1usize]; 2usize],
     ubar: [T; 2usize],
     xbar: [[T; 3usize]; 16usize],
     jac: [[T; 4usize]; 15usize],
@@ -172,41 +173,14 @@ impl<S: Copy + Default> AsrReplannerReference<S> {
     }
 }
 ///The answer of [`AsrReplanner::solve`].
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct AsrReplannerStep<T = f64> {
-    /// The input to apply now: the first move.
-    pub input: AsrReplannerInput<T>,
-    /// All moves; the last is held to the end of the horizon.
-    pub moves: [AsrReplannerInput<T>; 2usize],
-    /// The predicted states `x_1 .. x_Np`: the model simulated under the moves.
-    pub states: [AsrReplannerState<T>; 15usize],
-    /// The slacks of the soft bounds (bound, side, then stage order).
-    pub slacks: [T; 0usize],
-    /// The objective of the returned moves (the model simulated).
-    pub objective: T,
-    /// Linearisations solved as QPs: SQP iterations (1 in the other modes).
-    pub iterations: usize,
-    /// QP working-set changes, over all iterations.
-    pub qp_iterations: usize,
-    /// The scaled KKT residual: at the returned moves for `sqp`, at the linearisation
-    /// point for the one-iteration modes.
-    pub kkt_residual: T,
-    /// The last line-search step (1 for a full step, and in the modes without one).
-    pub step_length: T,
-    /// How the solve ended.
-    pub status: ::mpc_runtime::mpc::Status,
-    /// The largest violation of an increment row (0 when converged).
-    pub max_row_violation: T,
-    /// How far the QP's moves lay outside the hard input bounds before they were
-    /// put onto them (at most the QP's tolerance): the raw solver output's
-    /// violation, since nothing else moves the inputs.
-    pub bound_projection: T,
-    /// Arithmetic operations of this solve: the generated part counted in the macro
-    /// for each pass the solve made (linearisations, adjoint gradients, objectives;
-    /// a penalty over an array for one entry), the QP solver's part estimated from
-    /// its iterations.
-    pub operations: usize,
-}
+pub type AsrReplannerStep<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    AsrReplannerInput<T>,
+    AsrReplannerState<T>,
+    2usize,
+    15usize,
+    0usize,
+>;
 impl AsrReplanner {
     /// Number of states.
     pub const STATES: usize = 3usize;
@@ -602,6 +576,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for AsrReplanner<T>
             qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
             solver: ::core::default::Default::default(),
             moves: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 2usize],
+            start: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 2usize],
             ubar: [<T as ::mpc_runtime::Real>::ZERO; 2usize],
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
             jac: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 15usize],
@@ -623,15 +598,20 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
     /// Forgets the previous solution: the next solve starts cold, from zero moves.
     pub fn reset(&mut self) {
         self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 2usize];
+        self.start = [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 2usize];
         self.solver.reset();
     }
-    ///The moves of the last successful solve (the next solve starts from them, as they are).
+    ///The moves of the last successful solve.
     pub fn moves(&self) -> [AsrReplannerInput<T>; 2usize] {
         self.moves.map(AsrReplannerInput::from_array)
     }
-    ///Sets the moves the next solve starts from (as they are).
+    ///The moves the next solve starts from: the last answer's moves as they were, or exactly what [`Self::set_moves`] set since.
+    pub fn start_moves(&self) -> [AsrReplannerInput<T>; 2usize] {
+        self.start.map(AsrReplannerInput::from_array)
+    }
+    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
     pub fn set_moves(&mut self, moves: &[AsrReplannerInput<T>; 2usize]) {
-        self.moves = moves.map(|m| m.to_array());
+        self.start = moves.map(|m| m.to_array());
     }
     /// The QP of the last linearisation (the tests compare it with the witness's); after
     /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
@@ -2520,7 +2500,11 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
                 self.qp.g[1usize] = c1800;
             }
             if gauss_newton
-                || !::mpc_runtime::psd::indefinite_block::<T, 2usize, 2usize>(&self.qp.h)
+                || !::mpc_runtime::__private::indefinite_block::<
+                    T,
+                    2usize,
+                    2usize,
+                >(&self.qp.h)
             {
                 break;
             }
@@ -2532,7 +2516,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
                 for i in 0usize..0usize {
                     self.obs_jac[k][i] = <T as ::mpc_runtime::Real>::ZERO;
                 }
-                self.pen0_h[k] = ::mpc_runtime::psd::clip_psd::<
+                self.pen0_h[k] = ::mpc_runtime::__private::clip_psd::<
                     T,
                     2usize,
                     3usize,
@@ -2540,7 +2524,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
             }
         }
         if gauss_newton {
-            ::mpc_runtime::psd::convexify_block::<
+            ::mpc_runtime::__private::convexify_block::<
                 T,
                 2usize,
                 2usize,
@@ -2920,12 +2904,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
         use ::mpc_runtime::mpc::SolveError;
         Self::check(state, reference, params)?;
         let warm = self.solver.warm_start();
-        for j in 0..2usize {
-            let src = ::mpc_runtime::mpc::WarmStart::Previous.source(j, 2usize);
-            for i in 0..1usize {
-                self.ubar[j * 1usize + i] = self.moves[src][i];
-            }
-        }
+        self.ubar.copy_from_slice(self.start.as_flattened());
         let mut merit = self.linearize_at(state, reference, params)?;
         let mut operations = AsrReplanner::GENERATED_OPERATIONS;
         let to_moves = |u: &[T; 2usize]| -> [[T; 1usize]; 2usize] {
@@ -3116,6 +3095,8 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
         } else {
             ::core::array::from_fn(|s| self.z[2usize + s])
         };
+        self.start = self.moves;
+        ::mpc_runtime::mpc::WarmStart::Previous.apply(&mut self.start);
         let status = if converged {
             ::mpc_runtime::mpc::Status::Converged
         } else {
@@ -3214,7 +3195,7 @@ for AsrReplanner<T> {
         if moves.len() != 2usize {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
-        self.moves = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+        self.start = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
             moves[j * 1usize + i]
         }));
         Ok(())

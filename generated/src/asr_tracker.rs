@@ -10,6 +10,7 @@ pub struct AsrTracker<T = f64> {
     qp: ::mpc_runtime::qp::QpProblem<T, 88usize, 82usize>,
     solver: ::mpc_runtime::qp::SoftQpSolver<T, 88usize, 8usize, 82usize>,
     moves: [[T; 4usize]; 2usize],
+    start: [[T; 4usize]; 2usize],
     ubar: [T; 8usize],
     xbar: [[T; 5usize]; 21usize],
     jac: [[T; 29usize]; 20usize],
@@ -179,41 +180,14 @@ impl<S: Copy + Default> AsrTrackerReference<S> {
     }
 }
 ///The answer of [`AsrTracker::solve`].
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct AsrTrackerStep<T = f64> {
-    /// The input to apply now: the first move.
-    pub input: AsrTrackerInput<T>,
-    /// All moves; the last is held to the end of the horizon.
-    pub moves: [AsrTrackerInput<T>; 2usize],
-    /// The predicted states `x_1 .. x_Np`: the model simulated under the moves.
-    pub states: [AsrTrackerState<T>; 20usize],
-    /// The slacks of the soft bounds (bound, side, then stage order).
-    pub slacks: [T; 80usize],
-    /// The objective of the returned moves (the model simulated).
-    pub objective: T,
-    /// Linearisations solved as QPs: SQP iterations (1 in the other modes).
-    pub iterations: usize,
-    /// QP working-set changes, over all iterations.
-    pub qp_iterations: usize,
-    /// The scaled KKT residual: at the returned moves for `sqp`, at the linearisation
-    /// point for the one-iteration modes.
-    pub kkt_residual: T,
-    /// The last line-search step (1 for a full step, and in the modes without one).
-    pub step_length: T,
-    /// How the solve ended.
-    pub status: ::mpc_runtime::mpc::Status,
-    /// The largest violation of an increment row (0 when converged).
-    pub max_row_violation: T,
-    /// How far the QP's moves lay outside the hard input bounds before they were
-    /// put onto them (at most the QP's tolerance): the raw solver output's
-    /// violation, since nothing else moves the inputs.
-    pub bound_projection: T,
-    /// Arithmetic operations of this solve: the generated part counted in the macro
-    /// for each pass the solve made (linearisations, adjoint gradients, objectives;
-    /// a penalty over an array for one entry), the QP solver's part estimated from
-    /// its iterations.
-    pub operations: usize,
-}
+pub type AsrTrackerStep<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    AsrTrackerInput<T>,
+    AsrTrackerState<T>,
+    2usize,
+    20usize,
+    80usize,
+>;
 impl AsrTracker {
     /// Number of states.
     pub const STATES: usize = 5usize;
@@ -4250,6 +4224,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for AsrTracker<T> {
             qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
             solver: ::core::default::Default::default(),
             moves: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize],
+            start: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize],
             ubar: [<T as ::mpc_runtime::Real>::ZERO; 8usize],
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 21usize],
             jac: [[<T as ::mpc_runtime::Real>::ZERO; 29usize]; 20usize],
@@ -4312,15 +4287,20 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
     /// Forgets the previous solution: the next solve starts cold, from zero moves.
     pub fn reset(&mut self) {
         self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize];
+        self.start = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize];
         self.solver.reset();
     }
-    ///The moves of the last successful solve (the next solve starts from them, shifted by one stage first).
+    ///The moves of the last successful solve.
     pub fn moves(&self) -> [AsrTrackerInput<T>; 2usize] {
         self.moves.map(AsrTrackerInput::from_array)
     }
-    ///Sets the moves the next solve starts from (shifted by one stage first).
+    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+    pub fn start_moves(&self) -> [AsrTrackerInput<T>; 2usize] {
+        self.start.map(AsrTrackerInput::from_array)
+    }
+    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
     pub fn set_moves(&mut self, moves: &[AsrTrackerInput<T>; 2usize]) {
-        self.moves = moves.map(|m| m.to_array());
+        self.start = moves.map(|m| m.to_array());
     }
     /// The QP of the last linearisation (the tests compare it with the witness's); after
     /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
@@ -6872,12 +6852,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
         use ::mpc_runtime::mpc::SolveError;
         Self::check(state, reference, params)?;
         let warm = self.solver.warm_start();
-        for j in 0..2usize {
-            let src = ::mpc_runtime::mpc::WarmStart::Shift.source(j, 2usize);
-            for i in 0..4usize {
-                self.ubar[j * 4usize + i] = self.moves[src][i];
-            }
-        }
+        self.ubar.copy_from_slice(self.start.as_flattened());
         let mut merit = self.linearize_at(state, reference, params)?;
         let mut operations = AsrTracker::GENERATED_OPERATIONS;
         let to_moves = |u: &[T; 8usize]| -> [[T; 4usize]; 2usize] {
@@ -7039,6 +7014,8 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
         } else {
             ::core::array::from_fn(|s| self.z[8usize + s])
         };
+        self.start = self.moves;
+        ::mpc_runtime::mpc::WarmStart::Shift.apply(&mut self.start);
         let status = if converged {
             ::mpc_runtime::mpc::Status::Converged
         } else {
@@ -7135,7 +7112,7 @@ for AsrTracker<T> {
         if moves.len() != 8usize {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
-        self.moves = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+        self.start = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
             moves[j * 4usize + i]
         }));
         Ok(())
@@ -7153,6 +7130,7 @@ pub struct AsrTrackerUnrolled<T = f64> {
     qp: ::mpc_runtime::qp::QpProblem<T, 88usize, 82usize>,
     solver: ::mpc_runtime::qp::SoftQpSolver<T, 88usize, 8usize, 82usize>,
     moves: [[T; 4usize]; 2usize],
+    start: [[T; 4usize]; 2usize],
     ubar: [T; 8usize],
     xbar: [[T; 5usize]; 21usize],
     jac: [[T; 29usize]; 20usize],
@@ -7322,41 +7300,14 @@ impl<S: Copy + Default> AsrTrackerUnrolledReference<S> {
     }
 }
 ///The answer of [`AsrTrackerUnrolled::solve`].
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct AsrTrackerUnrolledStep<T = f64> {
-    /// The input to apply now: the first move.
-    pub input: AsrTrackerUnrolledInput<T>,
-    /// All moves; the last is held to the end of the horizon.
-    pub moves: [AsrTrackerUnrolledInput<T>; 2usize],
-    /// The predicted states `x_1 .. x_Np`: the model simulated under the moves.
-    pub states: [AsrTrackerUnrolledState<T>; 20usize],
-    /// The slacks of the soft bounds (bound, side, then stage order).
-    pub slacks: [T; 80usize],
-    /// The objective of the returned moves (the model simulated).
-    pub objective: T,
-    /// Linearisations solved as QPs: SQP iterations (1 in the other modes).
-    pub iterations: usize,
-    /// QP working-set changes, over all iterations.
-    pub qp_iterations: usize,
-    /// The scaled KKT residual: at the returned moves for `sqp`, at the linearisation
-    /// point for the one-iteration modes.
-    pub kkt_residual: T,
-    /// The last line-search step (1 for a full step, and in the modes without one).
-    pub step_length: T,
-    /// How the solve ended.
-    pub status: ::mpc_runtime::mpc::Status,
-    /// The largest violation of an increment row (0 when converged).
-    pub max_row_violation: T,
-    /// How far the QP's moves lay outside the hard input bounds before they were
-    /// put onto them (at most the QP's tolerance): the raw solver output's
-    /// violation, since nothing else moves the inputs.
-    pub bound_projection: T,
-    /// Arithmetic operations of this solve: the generated part counted in the macro
-    /// for each pass the solve made (linearisations, adjoint gradients, objectives;
-    /// a penalty over an array for one entry), the QP solver's part estimated from
-    /// its iterations.
-    pub operations: usize,
-}
+pub type AsrTrackerUnrolledStep<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    AsrTrackerUnrolledInput<T>,
+    AsrTrackerUnrolledState<T>,
+    2usize,
+    20usize,
+    80usize,
+>;
 impl AsrTrackerUnrolled {
     /// Number of states.
     pub const STATES: usize = 5usize;
@@ -11393,6 +11344,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for AsrTrackerUnrol
             qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
             solver: ::core::default::Default::default(),
             moves: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize],
+            start: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize],
             ubar: [<T as ::mpc_runtime::Real>::ZERO; 8usize],
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 21usize],
             jac: [[<T as ::mpc_runtime::Real>::ZERO; 29usize]; 20usize],
@@ -11492,15 +11444,20 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
     /// Forgets the previous solution: the next solve starts cold, from zero moves.
     pub fn reset(&mut self) {
         self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize];
+        self.start = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize];
         self.solver.reset();
     }
-    ///The moves of the last successful solve (the next solve starts from them, shifted by one stage first).
+    ///The moves of the last successful solve.
     pub fn moves(&self) -> [AsrTrackerUnrolledInput<T>; 2usize] {
         self.moves.map(AsrTrackerUnrolledInput::from_array)
     }
-    ///Sets the moves the next solve starts from (shifted by one stage first).
+    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+    pub fn start_moves(&self) -> [AsrTrackerUnrolledInput<T>; 2usize] {
+        self.start.map(AsrTrackerUnrolledInput::from_array)
+    }
+    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
     pub fn set_moves(&mut self, moves: &[AsrTrackerUnrolledInput<T>; 2usize]) {
-        self.moves = moves.map(|m| m.to_array());
+        self.start = moves.map(|m| m.to_array());
     }
     /// The QP of the last linearisation (the tests compare it with the witness's); after
     /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
@@ -22866,12 +22823,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
         use ::mpc_runtime::mpc::SolveError;
         Self::check(state, reference, params)?;
         let warm = self.solver.warm_start();
-        for j in 0..2usize {
-            let src = ::mpc_runtime::mpc::WarmStart::Shift.source(j, 2usize);
-            for i in 0..4usize {
-                self.ubar[j * 4usize + i] = self.moves[src][i];
-            }
-        }
+        self.ubar.copy_from_slice(self.start.as_flattened());
         let mut merit = self.linearize_at(state, reference, params)?;
         let mut operations = AsrTrackerUnrolled::GENERATED_OPERATIONS;
         let to_moves = |u: &[T; 8usize]| -> [[T; 4usize]; 2usize] {
@@ -23033,6 +22985,8 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
         } else {
             ::core::array::from_fn(|s| self.z[8usize + s])
         };
+        self.start = self.moves;
+        ::mpc_runtime::mpc::WarmStart::Shift.apply(&mut self.start);
         let status = if converged {
             ::mpc_runtime::mpc::Status::Converged
         } else {
@@ -23131,7 +23085,7 @@ for AsrTrackerUnrolled<T> {
         if moves.len() != 8usize {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
-        self.moves = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+        self.start = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
             moves[j * 4usize + i]
         }));
         Ok(())

@@ -10,6 +10,7 @@ pub struct AsrTrackerRti<T = f64> {
     qp: ::mpc_runtime::qp::QpProblem<T, 88usize, 80usize>,
     solver: ::mpc_runtime::qp::SoftQpSolver<T, 88usize, 8usize, 80usize>,
     moves: [[T; 4usize]; 2usize],
+    start: [[T; 4usize]; 2usize],
     ubar: [T; 8usize],
     xbar: [[T; 5usize]; 21usize],
     jac: [[T; 29usize]; 20usize],
@@ -157,41 +158,14 @@ impl<S: Copy + Default> AsrTrackerRtiReference<S> {
     }
 }
 ///The answer of [`AsrTrackerRti::solve`].
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct AsrTrackerRtiStep<T = f64> {
-    /// The input to apply now: the first move.
-    pub input: AsrTrackerRtiInput<T>,
-    /// All moves; the last is held to the end of the horizon.
-    pub moves: [AsrTrackerRtiInput<T>; 2usize],
-    /// The predicted states `x_1 .. x_Np`: the model simulated under the moves.
-    pub states: [AsrTrackerRtiState<T>; 20usize],
-    /// The slacks of the soft bounds (bound, side, then stage order).
-    pub slacks: [T; 80usize],
-    /// The objective of the returned moves (the model simulated).
-    pub objective: T,
-    /// Linearisations solved as QPs: SQP iterations (1 in the other modes).
-    pub iterations: usize,
-    /// QP working-set changes, over all iterations.
-    pub qp_iterations: usize,
-    /// The scaled KKT residual: at the returned moves for `sqp`, at the linearisation
-    /// point for the one-iteration modes.
-    pub kkt_residual: T,
-    /// The last line-search step (1 for a full step, and in the modes without one).
-    pub step_length: T,
-    /// How the solve ended.
-    pub status: ::mpc_runtime::mpc::Status,
-    /// The largest violation of an increment row (0 when converged).
-    pub max_row_violation: T,
-    /// How far the QP's moves lay outside the hard input bounds before they were
-    /// put onto them (at most the QP's tolerance): the raw solver output's
-    /// violation, since nothing else moves the inputs.
-    pub bound_projection: T,
-    /// Arithmetic operations of this solve: the generated part counted in the macro
-    /// for each pass the solve made (linearisations, adjoint gradients, objectives;
-    /// a penalty over an array for one entry), the QP solver's part estimated from
-    /// its iterations.
-    pub operations: usize,
-}
+pub type AsrTrackerRtiStep<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    AsrTrackerRtiInput<T>,
+    AsrTrackerRtiState<T>,
+    2usize,
+    20usize,
+    80usize,
+>;
 impl AsrTrackerRti {
     /// Number of states.
     pub const STATES: usize = 5usize;
@@ -4339,6 +4313,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for AsrTrackerRti<T
             qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
             solver: ::core::default::Default::default(),
             moves: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize],
+            start: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize],
             ubar: [<T as ::mpc_runtime::Real>::ZERO; 8usize],
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 21usize],
             jac: [[<T as ::mpc_runtime::Real>::ZERO; 29usize]; 20usize],
@@ -4391,15 +4366,20 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
     /// Forgets the previous solution: the next solve starts cold, from zero moves.
     pub fn reset(&mut self) {
         self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize];
+        self.start = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize];
         self.solver.reset();
     }
-    ///The moves of the last successful solve (the next solve starts from them, shifted by one stage first).
+    ///The moves of the last successful solve.
     pub fn moves(&self) -> [AsrTrackerRtiInput<T>; 2usize] {
         self.moves.map(AsrTrackerRtiInput::from_array)
     }
-    ///Sets the moves the next solve starts from (shifted by one stage first).
+    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+    pub fn start_moves(&self) -> [AsrTrackerRtiInput<T>; 2usize] {
+        self.start.map(AsrTrackerRtiInput::from_array)
+    }
+    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
     pub fn set_moves(&mut self, moves: &[AsrTrackerRtiInput<T>; 2usize]) {
-        self.moves = moves.map(|m| m.to_array());
+        self.start = moves.map(|m| m.to_array());
     }
     /// The QP of the last linearisation (the tests compare it with the witness's); after
     /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
@@ -6873,12 +6853,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
         use ::mpc_runtime::mpc::SolveError;
         Self::check(state, reference, params)?;
         let warm = self.solver.warm_start();
-        for j in 0..2usize {
-            let src = ::mpc_runtime::mpc::WarmStart::Shift.source(j, 2usize);
-            for i in 0..4usize {
-                self.ubar[j * 4usize + i] = self.moves[src][i];
-            }
-        }
+        self.ubar.copy_from_slice(self.start.as_flattened());
         let mut merit = self.linearize_at(state, reference, params)?;
         let mut operations = AsrTrackerRti::GENERATED_OPERATIONS;
         let to_moves = |u: &[T; 8usize]| -> [[T; 4usize]; 2usize] {
@@ -7016,6 +6991,8 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
         } else {
             ::core::array::from_fn(|s| self.z[8usize + s])
         };
+        self.start = self.moves;
+        ::mpc_runtime::mpc::WarmStart::Shift.apply(&mut self.start);
         let status = if converged {
             ::mpc_runtime::mpc::Status::Converged
         } else {
@@ -7102,7 +7079,7 @@ for AsrTrackerRti<T> {
         if moves.len() != 8usize {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
-        self.moves = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+        self.start = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
             moves[j * 4usize + i]
         }));
         Ok(())

@@ -11,6 +11,7 @@ pub struct MassSpringDamper<T = f64> {
     solver: ::mpc_runtime::qp::SoftQpSolver<T, 64usize, 4usize, 60usize>,
     factor: ::mpc_runtime::qp::QpFactor<T, 64usize>,
     moves: [[T; 1usize]; 4usize],
+    start: [[T; 1usize]; 4usize],
     ubar: [T; 4usize],
     xbar: [[T; 2usize]; 31usize],
     jac: [[T; 0usize]; 30usize],
@@ -121,41 +122,14 @@ impl<S: Copy + Default> MassSpringDamperReference<S> {
     }
 }
 ///The answer of [`MassSpringDamper::solve`].
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct MassSpringDamperStep<T = f64> {
-    /// The input to apply now: the first move.
-    pub input: MassSpringDamperInput<T>,
-    /// All moves; the last is held to the end of the horizon.
-    pub moves: [MassSpringDamperInput<T>; 4usize],
-    /// The predicted states `x_1 .. x_Np`: the model simulated under the moves.
-    pub states: [MassSpringDamperState<T>; 30usize],
-    /// The slacks of the soft bounds (bound, side, then stage order).
-    pub slacks: [T; 60usize],
-    /// The objective of the returned moves (the model simulated).
-    pub objective: T,
-    /// Linearisations solved as QPs: SQP iterations (1 in the other modes).
-    pub iterations: usize,
-    /// QP working-set changes, over all iterations.
-    pub qp_iterations: usize,
-    /// The scaled KKT residual: at the returned moves for `sqp`, at the linearisation
-    /// point for the one-iteration modes.
-    pub kkt_residual: T,
-    /// The last line-search step (1 for a full step, and in the modes without one).
-    pub step_length: T,
-    /// How the solve ended.
-    pub status: ::mpc_runtime::mpc::Status,
-    /// The largest violation of an increment row (0 when converged).
-    pub max_row_violation: T,
-    /// How far the QP's moves lay outside the hard input bounds before they were
-    /// put onto them (at most the QP's tolerance): the raw solver output's
-    /// violation, since nothing else moves the inputs.
-    pub bound_projection: T,
-    /// Arithmetic operations of this solve: the generated part counted in the macro
-    /// for each pass the solve made (linearisations, adjoint gradients, objectives;
-    /// a penalty over an array for one entry), the QP solver's part estimated from
-    /// its iterations.
-    pub operations: usize,
-}
+pub type MassSpringDamperStep<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    MassSpringDamperInput<T>,
+    MassSpringDamperState<T>,
+    4usize,
+    30usize,
+    60usize,
+>;
 impl MassSpringDamper {
     /// Number of states.
     pub const STATES: usize = 2usize;
@@ -4633,11 +4607,12 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for MassSpringDampe
         let mut c = Self {
             qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
             solver: ::core::default::Default::default(),
-            factor: ::mpc_runtime::qp::QpFactor::from_rows_of_l_inv(
+            factor: ::mpc_runtime::__private::factor_from_rows_of_l_inv(
                 MassSpringDamper::FACTOR
                     .map(|row| row.map(<T as ::mpc_runtime::Real>::from_f64)),
             ),
             moves: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 4usize],
+            start: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 4usize],
             ubar: [<T as ::mpc_runtime::Real>::ZERO; 4usize],
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 31usize],
             jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
@@ -5429,15 +5404,20 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
     /// Forgets the previous solution: the next solve starts cold, from zero moves.
     pub fn reset(&mut self) {
         self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 4usize];
+        self.start = [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 4usize];
         self.solver.reset();
     }
     ///The moves of the last successful solve.
     pub fn moves(&self) -> [MassSpringDamperInput<T>; 4usize] {
         self.moves.map(MassSpringDamperInput::from_array)
     }
-    ///Sets the moves (a linear model's solve does not start from them).
+    ///The moves the next solve would start from (a linear model's solve does not use them): the last answer's, or what [`Self::set_moves`] set.
+    pub fn start_moves(&self) -> [MassSpringDamperInput<T>; 4usize] {
+        self.start.map(MassSpringDamperInput::from_array)
+    }
+    ///Sets the moves the next solve starts from (a linear model's solve does not use them).
     pub fn set_moves(&mut self, moves: &[MassSpringDamperInput<T>; 4usize]) {
-        self.moves = moves.map(|m| m.to_array());
+        self.start = moves.map(|m| m.to_array());
     }
     /// The QP of the last linearisation (the tests compare it with the witness's); after
     /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
@@ -6883,12 +6863,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
         use ::mpc_runtime::mpc::SolveError;
         Self::check(state, reference, params)?;
         let warm = self.solver.warm_start();
-        for j in 0..4usize {
-            let src = ::mpc_runtime::mpc::WarmStart::Shift.source(j, 4usize);
-            for i in 0..1usize {
-                self.ubar[j * 1usize + i] = self.moves[src][i];
-            }
-        }
+        self.ubar.copy_from_slice(self.start.as_flattened());
         let mut merit = self.linearize_at(state, reference, params)?;
         let mut operations = MassSpringDamper::GENERATED_OPERATIONS;
         let to_moves = |u: &[T; 4usize]| -> [[T; 1usize]; 4usize] {
@@ -7030,6 +7005,8 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
         } else {
             ::core::array::from_fn(|s| self.z[4usize + s])
         };
+        self.start = self.moves;
+        ::mpc_runtime::mpc::WarmStart::Shift.apply(&mut self.start);
         let status = if converged {
             ::mpc_runtime::mpc::Status::Converged
         } else {
@@ -7116,7 +7093,7 @@ for MassSpringDamper<T> {
         if moves.len() != 4usize {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
-        self.moves = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+        self.start = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
             moves[j * 1usize + i]
         }));
         Ok(())

@@ -10,6 +10,7 @@ pub struct ObstacleUnicycle<T = f64> {
     qp: ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
     solver: ::mpc_runtime::qp::DenseQpSolver<T, 6usize, 0usize>,
     moves: [[T; 2usize]; 3usize],
+    start: [[T; 2usize]; 3usize],
     ubar: [T; 6usize],
     xbar: [[T; 3usize]; 16usize],
     jac: [[T; 6usize]; 15usize],
@@ -159,41 +160,14 @@ impl<S: Copy + Default> ObstacleUnicycleReference<S> {
     }
 }
 ///The answer of [`ObstacleUnicycle::solve`].
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ObstacleUnicycleStep<T = f64> {
-    /// The input to apply now: the first move.
-    pub input: ObstacleUnicycleInput<T>,
-    /// All moves; the last is held to the end of the horizon.
-    pub moves: [ObstacleUnicycleInput<T>; 3usize],
-    /// The predicted states `x_1 .. x_Np`: the model simulated under the moves.
-    pub states: [ObstacleUnicycleState<T>; 15usize],
-    /// The slacks of the soft bounds (bound, side, then stage order).
-    pub slacks: [T; 0usize],
-    /// The objective of the returned moves (the model simulated).
-    pub objective: T,
-    /// Linearisations solved as QPs: SQP iterations (1 in the other modes).
-    pub iterations: usize,
-    /// QP working-set changes, over all iterations.
-    pub qp_iterations: usize,
-    /// The scaled KKT residual: at the returned moves for `sqp`, at the linearisation
-    /// point for the one-iteration modes.
-    pub kkt_residual: T,
-    /// The last line-search step (1 for a full step, and in the modes without one).
-    pub step_length: T,
-    /// How the solve ended.
-    pub status: ::mpc_runtime::mpc::Status,
-    /// The largest violation of an increment row (0 when converged).
-    pub max_row_violation: T,
-    /// How far the QP's moves lay outside the hard input bounds before they were
-    /// put onto them (at most the QP's tolerance): the raw solver output's
-    /// violation, since nothing else moves the inputs.
-    pub bound_projection: T,
-    /// Arithmetic operations of this solve: the generated part counted in the macro
-    /// for each pass the solve made (linearisations, adjoint gradients, objectives;
-    /// a penalty over an array for one entry), the QP solver's part estimated from
-    /// its iterations.
-    pub operations: usize,
-}
+pub type ObstacleUnicycleStep<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    ObstacleUnicycleInput<T>,
+    ObstacleUnicycleState<T>,
+    3usize,
+    15usize,
+    0usize,
+>;
 impl ObstacleUnicycle {
     /// Number of states.
     pub const STATES: usize = 3usize;
@@ -758,6 +732,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for ObstacleUnicycl
             qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
             solver: ::core::default::Default::default(),
             moves: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize],
+            start: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize],
             ubar: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
             jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
@@ -779,15 +754,20 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
     /// Forgets the previous solution: the next solve starts cold, from zero moves.
     pub fn reset(&mut self) {
         self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize];
+        self.start = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize];
         self.solver.reset();
     }
-    ///The moves of the last successful solve (the next solve starts from them, shifted by one stage first).
+    ///The moves of the last successful solve.
     pub fn moves(&self) -> [ObstacleUnicycleInput<T>; 3usize] {
         self.moves.map(ObstacleUnicycleInput::from_array)
     }
-    ///Sets the moves the next solve starts from (shifted by one stage first).
+    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+    pub fn start_moves(&self) -> [ObstacleUnicycleInput<T>; 3usize] {
+        self.start.map(ObstacleUnicycleInput::from_array)
+    }
+    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
     pub fn set_moves(&mut self, moves: &[ObstacleUnicycleInput<T>; 3usize]) {
-        self.moves = moves.map(|m| m.to_array());
+        self.start = moves.map(|m| m.to_array());
     }
     /// The QP of the last linearisation (the tests compare it with the witness's); after
     /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
@@ -879,7 +859,11 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
             for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
                 let (value, grad, hess) = ObstacleUnicycle::penalty0(&next, &p, &e);
                 cost += value;
-                let hess = ::mpc_runtime::psd::clip_psd::<T, 2usize, 3usize>(&hess);
+                let hess = ::mpc_runtime::__private::clip_psd::<
+                    T,
+                    2usize,
+                    3usize,
+                >(&hess);
                 for i in 0..3usize {
                     h[i] += hess[i];
                 }
@@ -5331,12 +5315,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
         use ::mpc_runtime::mpc::SolveError;
         Self::check(state, reference, params)?;
         let warm = self.solver.warm_start();
-        for j in 0..3usize {
-            let src = ::mpc_runtime::mpc::WarmStart::Shift.source(j, 3usize);
-            for i in 0..2usize {
-                self.ubar[j * 2usize + i] = self.moves[src][i];
-            }
-        }
+        self.ubar.copy_from_slice(self.start.as_flattened());
         let mut merit = self.linearize_at(state, reference, params)?;
         let mut operations = ObstacleUnicycle::GENERATED_OPERATIONS;
         let to_moves = |u: &[T; 6usize]| -> [[T; 2usize]; 3usize] {
@@ -5529,6 +5508,8 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
         } else {
             ::core::array::from_fn(|s| self.z[6usize + s])
         };
+        self.start = self.moves;
+        ::mpc_runtime::mpc::WarmStart::Shift.apply(&mut self.start);
         let status = if converged {
             ::mpc_runtime::mpc::Status::Converged
         } else {
@@ -5627,7 +5608,7 @@ for ObstacleUnicycle<T> {
         if moves.len() != 6usize {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
-        self.moves = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+        self.start = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
             moves[j * 2usize + i]
         }));
         Ok(())
@@ -5645,6 +5626,7 @@ pub struct ObstacleUnicycleExact<T = f64> {
     qp: ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
     solver: ::mpc_runtime::qp::DenseQpSolver<T, 6usize, 0usize>,
     moves: [[T; 2usize]; 3usize],
+    start: [[T; 2usize]; 3usize],
     ubar: [T; 6usize],
     xbar: [[T; 3usize]; 16usize],
     jac: [[T; 16usize]; 15usize],
@@ -5801,41 +5783,14 @@ impl<S: Copy + Default> ObstacleUnicycleExactReference<S> {
     }
 }
 ///The answer of [`ObstacleUnicycleExact::solve`].
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ObstacleUnicycleExactStep<T = f64> {
-    /// The input to apply now: the first move.
-    pub input: ObstacleUnicycleExactInput<T>,
-    /// All moves; the last is held to the end of the horizon.
-    pub moves: [ObstacleUnicycleExactInput<T>; 3usize],
-    /// The predicted states `x_1 .. x_Np`: the model simulated under the moves.
-    pub states: [ObstacleUnicycleExactState<T>; 15usize],
-    /// The slacks of the soft bounds (bound, side, then stage order).
-    pub slacks: [T; 0usize],
-    /// The objective of the returned moves (the model simulated).
-    pub objective: T,
-    /// Linearisations solved as QPs: SQP iterations (1 in the other modes).
-    pub iterations: usize,
-    /// QP working-set changes, over all iterations.
-    pub qp_iterations: usize,
-    /// The scaled KKT residual: at the returned moves for `sqp`, at the linearisation
-    /// point for the one-iteration modes.
-    pub kkt_residual: T,
-    /// The last line-search step (1 for a full step, and in the modes without one).
-    pub step_length: T,
-    /// How the solve ended.
-    pub status: ::mpc_runtime::mpc::Status,
-    /// The largest violation of an increment row (0 when converged).
-    pub max_row_violation: T,
-    /// How far the QP's moves lay outside the hard input bounds before they were
-    /// put onto them (at most the QP's tolerance): the raw solver output's
-    /// violation, since nothing else moves the inputs.
-    pub bound_projection: T,
-    /// Arithmetic operations of this solve: the generated part counted in the macro
-    /// for each pass the solve made (linearisations, adjoint gradients, objectives;
-    /// a penalty over an array for one entry), the QP solver's part estimated from
-    /// its iterations.
-    pub operations: usize,
-}
+pub type ObstacleUnicycleExactStep<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    ObstacleUnicycleExactInput<T>,
+    ObstacleUnicycleExactState<T>,
+    3usize,
+    15usize,
+    0usize,
+>;
 impl ObstacleUnicycleExact {
     /// Number of states.
     pub const STATES: usize = 3usize;
@@ -6559,6 +6514,7 @@ for ObstacleUnicycleExact<T> {
             qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
             solver: ::core::default::Default::default(),
             moves: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize],
+            start: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize],
             ubar: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
             jac: [[<T as ::mpc_runtime::Real>::ZERO; 16usize]; 15usize],
@@ -6584,15 +6540,20 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
     /// Forgets the previous solution: the next solve starts cold, from zero moves.
     pub fn reset(&mut self) {
         self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize];
+        self.start = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize];
         self.solver.reset();
     }
-    ///The moves of the last successful solve (the next solve starts from them, shifted by one stage first).
+    ///The moves of the last successful solve.
     pub fn moves(&self) -> [ObstacleUnicycleExactInput<T>; 3usize] {
         self.moves.map(ObstacleUnicycleExactInput::from_array)
     }
-    ///Sets the moves the next solve starts from (shifted by one stage first).
+    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+    pub fn start_moves(&self) -> [ObstacleUnicycleExactInput<T>; 3usize] {
+        self.start.map(ObstacleUnicycleExactInput::from_array)
+    }
+    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
     pub fn set_moves(&mut self, moves: &[ObstacleUnicycleExactInput<T>; 3usize]) {
-        self.moves = moves.map(|m| m.to_array());
+        self.start = moves.map(|m| m.to_array());
     }
     /// The QP of the last linearisation (the tests compare it with the witness's); after
     /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
@@ -8838,7 +8799,11 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
                 self.qp.g[a] = self.gsum[a];
             }
             if gauss_newton
-                || !::mpc_runtime::psd::indefinite_block::<T, 6usize, 6usize>(&self.qp.h)
+                || !::mpc_runtime::__private::indefinite_block::<
+                    T,
+                    6usize,
+                    6usize,
+                >(&self.qp.h)
             {
                 break;
             }
@@ -8850,7 +8815,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
                 for i in 0usize..0usize {
                     self.obs_jac[k][i] = <T as ::mpc_runtime::Real>::ZERO;
                 }
-                self.pen0_h[k] = ::mpc_runtime::psd::clip_psd::<
+                self.pen0_h[k] = ::mpc_runtime::__private::clip_psd::<
                     T,
                     2usize,
                     3usize,
@@ -8858,7 +8823,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
             }
         }
         if gauss_newton {
-            ::mpc_runtime::psd::convexify_block::<
+            ::mpc_runtime::__private::convexify_block::<
                 T,
                 6usize,
                 6usize,
@@ -9270,12 +9235,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
         use ::mpc_runtime::mpc::SolveError;
         Self::check(state, reference, params)?;
         let warm = self.solver.warm_start();
-        for j in 0..3usize {
-            let src = ::mpc_runtime::mpc::WarmStart::Shift.source(j, 3usize);
-            for i in 0..2usize {
-                self.ubar[j * 2usize + i] = self.moves[src][i];
-            }
-        }
+        self.ubar.copy_from_slice(self.start.as_flattened());
         let mut merit = self.linearize_at(state, reference, params)?;
         let mut operations = ObstacleUnicycleExact::GENERATED_OPERATIONS;
         let to_moves = |u: &[T; 6usize]| -> [[T; 2usize]; 3usize] {
@@ -9468,6 +9428,8 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
         } else {
             ::core::array::from_fn(|s| self.z[6usize + s])
         };
+        self.start = self.moves;
+        ::mpc_runtime::mpc::WarmStart::Shift.apply(&mut self.start);
         let status = if converged {
             ::mpc_runtime::mpc::Status::Converged
         } else {
@@ -9566,7 +9528,7 @@ for ObstacleUnicycleExact<T> {
         if moves.len() != 6usize {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
-        self.moves = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+        self.start = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
             moves[j * 2usize + i]
         }));
         Ok(())

@@ -11,6 +11,7 @@ pub struct RateLimited<T = f64> {
     solver: ::mpc_runtime::qp::DenseQpSolver<T, 8usize, 6usize>,
     factor: ::mpc_runtime::qp::QpFactor<T, 8usize>,
     moves: [[T; 2usize]; 4usize],
+    start: [[T; 2usize]; 4usize],
     ubar: [T; 8usize],
     xbar: [[T; 2usize]; 13usize],
     jac: [[T; 0usize]; 12usize],
@@ -123,41 +124,14 @@ impl<S: Copy + Default> RateLimitedReference<S> {
     }
 }
 ///The answer of [`RateLimited::solve`].
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct RateLimitedStep<T = f64> {
-    /// The input to apply now: the first move.
-    pub input: RateLimitedInput<T>,
-    /// All moves; the last is held to the end of the horizon.
-    pub moves: [RateLimitedInput<T>; 4usize],
-    /// The predicted states `x_1 .. x_Np`: the model simulated under the moves.
-    pub states: [RateLimitedState<T>; 12usize],
-    /// The slacks of the soft bounds (bound, side, then stage order).
-    pub slacks: [T; 0usize],
-    /// The objective of the returned moves (the model simulated).
-    pub objective: T,
-    /// Linearisations solved as QPs: SQP iterations (1 in the other modes).
-    pub iterations: usize,
-    /// QP working-set changes, over all iterations.
-    pub qp_iterations: usize,
-    /// The scaled KKT residual: at the returned moves for `sqp`, at the linearisation
-    /// point for the one-iteration modes.
-    pub kkt_residual: T,
-    /// The last line-search step (1 for a full step, and in the modes without one).
-    pub step_length: T,
-    /// How the solve ended.
-    pub status: ::mpc_runtime::mpc::Status,
-    /// The largest violation of an increment row (0 when converged).
-    pub max_row_violation: T,
-    /// How far the QP's moves lay outside the hard input bounds before they were
-    /// put onto them (at most the QP's tolerance): the raw solver output's
-    /// violation, since nothing else moves the inputs.
-    pub bound_projection: T,
-    /// Arithmetic operations of this solve: the generated part counted in the macro
-    /// for each pass the solve made (linearisations, adjoint gradients, objectives;
-    /// a penalty over an array for one entry), the QP solver's part estimated from
-    /// its iterations.
-    pub operations: usize,
-}
+pub type RateLimitedStep<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    RateLimitedInput<T>,
+    RateLimitedState<T>,
+    4usize,
+    12usize,
+    0usize,
+>;
 impl RateLimited {
     /// Number of states.
     pub const STATES: usize = 2usize;
@@ -457,11 +431,12 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for RateLimited<T> 
         let mut c = Self {
             qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
             solver: ::core::default::Default::default(),
-            factor: ::mpc_runtime::qp::QpFactor::from_rows_of_l_inv(
+            factor: ::mpc_runtime::__private::factor_from_rows_of_l_inv(
                 RateLimited::FACTOR
                     .map(|row| row.map(<T as ::mpc_runtime::Real>::from_f64)),
             ),
             moves: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 4usize],
+            start: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 4usize],
             ubar: [<T as ::mpc_runtime::Real>::ZERO; 8usize],
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 13usize],
             jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 12usize],
@@ -684,15 +659,20 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
     /// Forgets the previous solution: the next solve starts cold, from zero moves.
     pub fn reset(&mut self) {
         self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 4usize];
+        self.start = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 4usize];
         self.solver.reset();
     }
     ///The moves of the last successful solve.
     pub fn moves(&self) -> [RateLimitedInput<T>; 4usize] {
         self.moves.map(RateLimitedInput::from_array)
     }
-    ///Sets the moves (a linear model's solve does not start from them).
+    ///The moves the next solve would start from (a linear model's solve does not use them): the last answer's, or what [`Self::set_moves`] set.
+    pub fn start_moves(&self) -> [RateLimitedInput<T>; 4usize] {
+        self.start.map(RateLimitedInput::from_array)
+    }
+    ///Sets the moves the next solve starts from (a linear model's solve does not use them).
     pub fn set_moves(&mut self, moves: &[RateLimitedInput<T>; 4usize]) {
-        self.moves = moves.map(|m| m.to_array());
+        self.start = moves.map(|m| m.to_array());
     }
     /// The QP of the last linearisation (the tests compare it with the witness's); after
     /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
@@ -1767,12 +1747,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
         use ::mpc_runtime::mpc::SolveError;
         Self::check(state, reference, params)?;
         let warm = self.solver.warm_start();
-        for j in 0..4usize {
-            let src = ::mpc_runtime::mpc::WarmStart::Shift.source(j, 4usize);
-            for i in 0..2usize {
-                self.ubar[j * 2usize + i] = self.moves[src][i];
-            }
-        }
+        self.ubar.copy_from_slice(self.start.as_flattened());
         let mut merit = self.linearize_at(state, reference, params)?;
         let mut operations = RateLimited::GENERATED_OPERATIONS;
         let to_moves = |u: &[T; 8usize]| -> [[T; 2usize]; 4usize] {
@@ -1934,6 +1909,8 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
         } else {
             ::core::array::from_fn(|s| self.z[8usize + s])
         };
+        self.start = self.moves;
+        ::mpc_runtime::mpc::WarmStart::Shift.apply(&mut self.start);
         let status = if converged {
             ::mpc_runtime::mpc::Status::Converged
         } else {
@@ -2018,7 +1995,7 @@ for RateLimited<T> {
         if moves.len() != 8usize {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
-        self.moves = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+        self.start = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
             moves[j * 2usize + i]
         }));
         Ok(())

@@ -10,6 +10,7 @@ pub struct SoftCircle<T = f64> {
     qp: ::mpc_runtime::qp::QpProblem<T, 18usize, 12usize>,
     solver: ::mpc_runtime::qp::SoftQpSolver<T, 18usize, 6usize, 12usize>,
     moves: [[T; 2usize]; 3usize],
+    start: [[T; 2usize]; 3usize],
     ubar: [T; 6usize],
     xbar: [[T; 2usize]; 13usize],
     jac: [[T; 0usize]; 12usize],
@@ -135,41 +136,14 @@ impl<S: Copy + Default> SoftCircleReference<S> {
     }
 }
 ///The answer of [`SoftCircle::solve`].
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SoftCircleStep<T = f64> {
-    /// The input to apply now: the first move.
-    pub input: SoftCircleInput<T>,
-    /// All moves; the last is held to the end of the horizon.
-    pub moves: [SoftCircleInput<T>; 3usize],
-    /// The predicted states `x_1 .. x_Np`: the model simulated under the moves.
-    pub states: [SoftCircleState<T>; 12usize],
-    /// The slacks of the soft bounds (bound, side, then stage order).
-    pub slacks: [T; 12usize],
-    /// The objective of the returned moves (the model simulated).
-    pub objective: T,
-    /// Linearisations solved as QPs: SQP iterations (1 in the other modes).
-    pub iterations: usize,
-    /// QP working-set changes, over all iterations.
-    pub qp_iterations: usize,
-    /// The scaled KKT residual: at the returned moves for `sqp`, at the linearisation
-    /// point for the one-iteration modes.
-    pub kkt_residual: T,
-    /// The last line-search step (1 for a full step, and in the modes without one).
-    pub step_length: T,
-    /// How the solve ended.
-    pub status: ::mpc_runtime::mpc::Status,
-    /// The largest violation of an increment row (0 when converged).
-    pub max_row_violation: T,
-    /// How far the QP's moves lay outside the hard input bounds before they were
-    /// put onto them (at most the QP's tolerance): the raw solver output's
-    /// violation, since nothing else moves the inputs.
-    pub bound_projection: T,
-    /// Arithmetic operations of this solve: the generated part counted in the macro
-    /// for each pass the solve made (linearisations, adjoint gradients, objectives;
-    /// a penalty over an array for one entry), the QP solver's part estimated from
-    /// its iterations.
-    pub operations: usize,
-}
+pub type SoftCircleStep<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    SoftCircleInput<T>,
+    SoftCircleState<T>,
+    3usize,
+    12usize,
+    12usize,
+>;
 impl SoftCircle {
     /// Number of states.
     pub const STATES: usize = 2usize;
@@ -382,6 +356,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for SoftCircle<T> {
             qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
             solver: ::core::default::Default::default(),
             moves: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize],
+            start: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize],
             ubar: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 13usize],
             jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 12usize],
@@ -468,15 +443,20 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
     /// Forgets the previous solution: the next solve starts cold, from zero moves.
     pub fn reset(&mut self) {
         self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize];
+        self.start = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize];
         self.solver.reset();
     }
-    ///The moves of the last successful solve (the next solve starts from them, shifted by one stage first).
+    ///The moves of the last successful solve.
     pub fn moves(&self) -> [SoftCircleInput<T>; 3usize] {
         self.moves.map(SoftCircleInput::from_array)
     }
-    ///Sets the moves the next solve starts from (shifted by one stage first).
+    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+    pub fn start_moves(&self) -> [SoftCircleInput<T>; 3usize] {
+        self.start.map(SoftCircleInput::from_array)
+    }
+    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
     pub fn set_moves(&mut self, moves: &[SoftCircleInput<T>; 3usize]) {
-        self.moves = moves.map(|m| m.to_array());
+        self.start = moves.map(|m| m.to_array());
     }
     /// The QP of the last linearisation (the tests compare it with the witness's); after
     /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
@@ -1498,12 +1478,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
         use ::mpc_runtime::mpc::SolveError;
         Self::check(state, reference, params)?;
         let warm = self.solver.warm_start();
-        for j in 0..3usize {
-            let src = ::mpc_runtime::mpc::WarmStart::Shift.source(j, 3usize);
-            for i in 0..2usize {
-                self.ubar[j * 2usize + i] = self.moves[src][i];
-            }
-        }
+        self.ubar.copy_from_slice(self.start.as_flattened());
         let mut merit = self.linearize_at(state, reference, params)?;
         let mut operations = SoftCircle::GENERATED_OPERATIONS;
         let to_moves = |u: &[T; 6usize]| -> [[T; 2usize]; 3usize] {
@@ -1641,6 +1616,8 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
         } else {
             ::core::array::from_fn(|s| self.z[6usize + s])
         };
+        self.start = self.moves;
+        ::mpc_runtime::mpc::WarmStart::Shift.apply(&mut self.start);
         let status = if converged {
             ::mpc_runtime::mpc::Status::Converged
         } else {
@@ -1725,7 +1702,7 @@ for SoftCircle<T> {
         if moves.len() != 6usize {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
-        self.moves = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+        self.start = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
             moves[j * 2usize + i]
         }));
         Ok(())

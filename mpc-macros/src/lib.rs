@@ -7,9 +7,7 @@ use proc_macro::TokenStream;
 /// Declares a controller; see `mpc-codegen`'s `parse` module for the language.
 #[proc_macro]
 pub fn mpc(input: TokenStream) -> TokenStream {
-    mpc_codegen::expand(input.into())
-        .unwrap_or_else(syn::Error::into_compile_error)
-        .into()
+    mpc_codegen::expand_or_stubs(input.into()).into()
 }
 
 // README.md's examples, compiled and run as doctests.

@@ -87,6 +87,8 @@ impl SolveError {
     }
 }
 
+impl core::error::Error for SolveError {}
+
 impl core::fmt::Display for SolveError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
@@ -186,12 +188,13 @@ pub enum WarmStart {
 }
 
 impl WarmStart {
-    /// The index of the previous move that move `j` of `control` starts from.
-    #[inline]
-    pub fn source(self, j: usize, control: usize) -> usize {
-        match self {
-            WarmStart::Shift => (j + 1).min(control - 1),
-            WarmStart::Previous => j,
+    /// Turns the previous answer's moves into the moves the next solve starts from, in
+    /// place.
+    pub fn apply<U: Clone>(self, moves: &mut [U]) {
+        if self == WarmStart::Shift {
+            for j in 1..moves.len() {
+                moves[j - 1] = moves[j].clone();
+            }
         }
     }
 }
@@ -317,6 +320,44 @@ pub struct Outcome<T> {
     pub objective: T,
     /// The last line-search step.
     pub step_length: T,
+}
+
+/// The answer of a generated controller's `solve` (each controller names its own as
+/// `{Controller}Step`, with its input record `I`, its state record `X`, its `NC` moves, its
+/// horizon `NP` and its `NSL` slacks).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Step<T, I, X, const NC: usize, const NP: usize, const NSL: usize> {
+    /// The input to apply now: the first move.
+    pub input: I,
+    /// All moves; the last is held to the end of the horizon.
+    pub moves: [I; NC],
+    /// The predicted states `x_1 .. x_Np`: the model simulated under the moves.
+    pub states: [X; NP],
+    /// The slacks of the soft bounds (bound, side, then stage order).
+    pub slacks: [T; NSL],
+    /// The objective of the returned moves (the model simulated).
+    pub objective: T,
+    /// Linearisations solved as QPs: SQP iterations (1 in the other modes).
+    pub iterations: usize,
+    /// QP working-set changes, over all iterations.
+    pub qp_iterations: usize,
+    /// The scaled KKT residual: at the returned moves for `sqp`, at the linearisation point
+    /// for the one-iteration modes.
+    pub kkt_residual: T,
+    /// The last line-search step (1 for a full step, and in the modes without one).
+    pub step_length: T,
+    /// How the solve ended.
+    pub status: Status,
+    /// The largest violation of an increment row (0 when converged).
+    pub max_row_violation: T,
+    /// How far the QP's moves lay outside the hard input bounds before they were put onto
+    /// them (at most the QP's tolerance): the raw solver output's violation, since nothing
+    /// else moves the inputs.
+    pub bound_projection: T,
+    /// Arithmetic operations of this solve: the generated part counted in the macro for each
+    /// pass the solve made (linearisations, adjoint gradients, objectives; a penalty over an
+    /// array for one entry), the QP solver's part estimated from its iterations.
+    pub operations: usize,
 }
 
 /// A generated controller seen through flat slices, for code that works with any

@@ -23,8 +23,8 @@ pub mod asr {
             input_reference: r.reference.input.to_array().to_vec(),
             previous_input: r.reference.previous_input.to_array().to_vec(),
             params: r.params.scalars().to_vec(),
-            previous_moves: r
-                .previous_moves
+            start_moves: r
+                .start_moves
                 .iter()
                 .map(|m| m.to_array().to_vec())
                 .collect(),
@@ -47,8 +47,8 @@ pub mod asr {
             input_reference: t.reference.input.to_array().to_vec(),
             previous_input: t.reference.previous_input.to_array().to_vec(),
             params: t.params.scalars().to_vec(),
-            previous_moves: t
-                .previous_moves
+            start_moves: t
+                .start_moves
                 .iter()
                 .map(|m| m.to_array().to_vec())
                 .collect(),

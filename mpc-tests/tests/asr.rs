@@ -63,7 +63,7 @@ fn tracker_cases() -> impl Strategy<Value = Case> {
         in_box(vec![-0.05, -0.05], vec![0.05, 0.05]),
     )
         .prop_map(
-            |(state, (speed, heading), (u_max, r_max), previous_moves, current)| Case {
+            |(state, (speed, heading), (u_max, r_max), start_moves, current)| Case {
                 state,
                 track: (1..=20)
                     .map(|k| {
@@ -74,7 +74,7 @@ fn tracker_cases() -> impl Strategy<Value = Case> {
                 input_reference: vec![0.0; 4],
                 previous_input: vec![0.0; 4],
                 params: vec![u_max, r_max, current[0], current[1]],
-                previous_moves,
+                start_moves,
                 arrays: vec![],
             },
         )
@@ -101,7 +101,7 @@ fn replanner_cases() -> impl Strategy<Value = Case> {
         prop::collection::vec(in_box(vec![-0.5], vec![0.5]), 2),
         in_box(vec![-0.05, -0.05], vec![0.05, 0.05]),
     )
-        .prop_map(|(state, s_obs, obstacles, previous_moves, current)| Case {
+        .prop_map(|(state, s_obs, obstacles, start_moves, current)| Case {
             state,
             track: (1..=15)
                 .map(|k| vec![U0 * T * k as f64, 0.0, 0.0])
@@ -109,7 +109,7 @@ fn replanner_cases() -> impl Strategy<Value = Case> {
             input_reference: vec![0.0],
             previous_input: vec![0.0],
             params: vec![U0, s_obs, current[0], current[1]],
-            previous_moves,
+            start_moves,
             arrays: vec![obstacles],
         })
 }
@@ -328,7 +328,7 @@ fn scenario_a_solves_are_the_witness_solves() {
     use asr_models::scenario::Scenario;
     use asr_models::two_layer::run_with;
     use mpc_runtime::mpc::Status;
-    use mpc_runtime::reference::mpc::{condensed, kkt_residual, solve as witness, start};
+    use mpc_runtime::reference::mpc::{condensed, kkt_residual, solve as witness};
     use mpc_runtime::reference::qp::ReferenceStatus;
     use mpc_tests::asr::{replanner_data, tracker_data};
 
@@ -359,7 +359,7 @@ fn scenario_a_solves_are_the_witness_solves() {
 
         let t = layers.last_track.as_ref().expect("the tracker ran");
         let data = tracker_data(t);
-        let view = condensed::<AsrTrackerRti>(&data, &start::<AsrTrackerRti>(&data));
+        let view = condensed::<AsrTrackerRti>(&data, &data.start_moves);
         let qp = layers.tracker().qp();
         let flat = |m: &Vec<Vec<f64>>| m.iter().flatten().copied().collect::<Vec<f64>>();
         let gap = relative_gap(qp.h.as_flattened(), &flat(&view.h))

@@ -252,3 +252,63 @@ fn non_finite_arguments_are_errors_that_change_nothing() {
         fresh.solve(&good_x, &good_r, &good_p)
     );
 }
+
+/// `set_moves` sets exactly where the next solve starts, `start_moves` tells it, and a solve
+/// leaves its answer there as the controller's warm start takes it: shifted by one stage
+/// for `ObstacleUnicycle`, as it was for the ASR re-planner (`warm_start = previous`). An
+/// SQP started at its own answer stays there in one iteration.
+#[test]
+fn set_moves_sets_the_next_start() {
+    let mut c = ObstacleUnicycle::new();
+    let chosen = [[0.4, 0.1], [0.5, -0.2], [0.6, 0.3]].map(ObstacleUnicycleInput::from_array);
+    c.set_moves(&chosen);
+    assert_eq!(c.start_moves(), chosen);
+    let mut params = ObstacleUnicycleParams::default();
+    let _ = params
+        .obstacles
+        .push(ObstacleUnicycleObstaclesEntry::from_array([0.8, 0.05, 0.2]));
+    let reference = ObstacleUnicycleReference {
+        track: std::array::from_fn(|k| [0.1 * (k + 1) as f64, 0.0]),
+        ..Default::default()
+    };
+    let state = ObstacleUnicycleState::default();
+    let step = c
+        .solve(&state, &reference, &params)
+        .expect("the solve runs");
+    let m = step.moves;
+    assert_eq!(c.start_moves(), [m[1], m[2], m[2]], "shifted by one stage");
+    assert!(
+        step.iterations > 1,
+        "{} iterations from the chosen start",
+        step.iterations
+    );
+    c.set_moves(&m);
+    let again = c
+        .solve(&state, &reference, &params)
+        .expect("the re-solve runs");
+    let moved = (0..3).fold(0.0f64, |d, j| {
+        let (a, b) = (again.moves[j].to_array(), m[j].to_array());
+        d.max((a[0] - b[0]).abs()).max((a[1] - b[1]).abs())
+    });
+    assert_eq!(again.iterations, 1, "started at its answer");
+    assert!(moved <= 1e-7, "moved {moved:e} from its own answer");
+    c.reset();
+    assert_eq!(c.start_moves(), [ObstacleUnicycleInput::default(); 3]);
+
+    let mut replanner = asr_models::controllers::AsrReplanner::new();
+    let plan = replanner
+        .solve(
+            &Default::default(),
+            &Default::default(),
+            &asr_models::controllers::AsrReplannerParams::from_scalars([0.15, 0.5, 0.0, 0.0]),
+        )
+        .expect("the re-planner solves");
+    assert_eq!(replanner.start_moves(), plan.moves, "as they were");
+}
+
+/// `SolveError` is an error type: it goes into a `Box<dyn Error>` with its message.
+#[test]
+fn solve_error_is_an_error() {
+    let e: Box<dyn std::error::Error> = Box::new(SolveError::Infeasible);
+    assert_eq!(e.to_string(), "the hard constraints contradict each other");
+}

@@ -25,7 +25,7 @@ pub(crate) struct Case {
     pub(crate) input_reference: Vec<f64>,
     pub(crate) previous_input: Vec<f64>,
     pub(crate) params: Vec<f64>,
-    pub(crate) previous_moves: Vec<Vec<f64>>,
+    pub(crate) start_moves: Vec<Vec<f64>>,
     pub(crate) arrays: Vec<Vec<Vec<f64>>>,
 }
 
@@ -37,7 +37,7 @@ impl Case {
             input_reference: self.input_reference.clone(),
             previous_input: self.previous_input.clone(),
             params: self.params.clone(),
-            previous_moves: self.previous_moves.clone(),
+            start_moves: self.start_moves.clone(),
             arrays: self.arrays.clone(),
         }
     }
@@ -148,7 +148,7 @@ pub(crate) fn solve_outcome<C: Model + Controller<f64>>(
     c: &mut C,
     case: &Case,
 ) -> Result<(Vec<f64>, Outcome<f64>), SolveError> {
-    let moves: Vec<f64> = case.previous_moves.iter().flatten().copied().collect();
+    let moves: Vec<f64> = case.start_moves.iter().flatten().copied().collect();
     c.set_moves_flat(&moves)?;
     let track: Vec<f64> = case.track.iter().flatten().copied().collect();
     let flat: Vec<Vec<f64>> = case
@@ -245,7 +245,7 @@ fn double_integrator_agrees_with_the_witness() {
             input_reference: vec![uref],
             previous_input: vec![0.0],
             params: vec![],
-            previous_moves: moves.into_iter().map(|m| vec![m]).collect(),
+            start_moves: moves.into_iter().map(|m| vec![m]).collect(),
             arrays: vec![],
         });
     let t = agree(200, strategy, &mut *c);
@@ -274,7 +274,7 @@ fn mass_spring_agrees_with_the_witness() {
             track,
             input_reference: vec![0.0],
             previous_input: vec![uprev * params[0]],
-            previous_moves: moves.into_iter().map(|m| vec![m * params[0]]).collect(),
+            start_moves: moves.into_iter().map(|m| vec![m * params[0]]).collect(),
             params,
             arrays: vec![],
         });
@@ -302,7 +302,7 @@ fn unicycle_cases() -> impl Strategy<Value = Case> {
         prop::collection::vec(in_box(vec![0.0, -1.5], vec![1.0, 1.5]), 3),
     )
         .prop_map(
-            |(state, (speed, heading, offset), uprev, previous_moves)| Case {
+            |(state, (speed, heading, offset), uprev, start_moves)| Case {
                 state,
                 track: (1..=15)
                     .map(|k| {
@@ -313,7 +313,7 @@ fn unicycle_cases() -> impl Strategy<Value = Case> {
                 input_reference: vec![0.0, 0.0],
                 previous_input: uprev,
                 params: vec![],
-                previous_moves,
+                start_moves,
                 arrays: vec![],
             },
         )
@@ -343,13 +343,13 @@ fn rate_limited_agrees_with_the_witness() {
         in_box(vec![0.0, 0.0], vec![2.0, 2.0]),
         prop::collection::vec(in_box(vec![0.0, 0.0], vec![2.0, 2.0]), 4),
     )
-        .prop_map(|(state, track, dq, uprev, previous_moves)| Case {
+        .prop_map(|(state, track, dq, uprev, start_moves)| Case {
             state,
             track,
             input_reference: vec![0.0, 0.0],
             previous_input: uprev,
             params: vec![dq],
-            previous_moves,
+            start_moves,
             arrays: vec![],
         });
     let t = agree(200, strategy, &mut *c);

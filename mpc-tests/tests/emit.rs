@@ -90,7 +90,7 @@ fn asr_cases() -> impl Strategy<Value = crate::controllers::Case> {
         0.3..1.0f64,
         prop::collection::vec(in_box(vec![-1.0; 4], vec![1.0; 4]), 2),
     )
-        .prop_map(|(state, (speed, heading), u_max, previous_moves)| Case {
+        .prop_map(|(state, (speed, heading), u_max, start_moves)| Case {
             state,
             track: (1..=20)
                 .map(|k| {
@@ -99,9 +99,9 @@ fn asr_cases() -> impl Strategy<Value = crate::controllers::Case> {
                 })
                 .collect(),
             input_reference: vec![0.0; 4],
-            previous_input: previous_moves[0].clone(),
+            previous_input: start_moves[0].clone(),
             params: vec![u_max],
-            previous_moves,
+            start_moves,
             arrays: vec![vec![]],
         })
 }

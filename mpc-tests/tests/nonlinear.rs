@@ -9,7 +9,7 @@ use mpc_generated::bicycle::*;
 use mpc_generated::obstacle_unicycle::*;
 use mpc_generated::soft_circle::*;
 use mpc_runtime::mpc::{Controller, Model, Status};
-use mpc_runtime::reference::mpc::{kkt_residual, objective, sqp, start};
+use mpc_runtime::reference::mpc::{kkt_residual, objective, sqp};
 use proptest::prelude::*;
 use proptest::test_runner::TestRunner;
 
@@ -162,7 +162,7 @@ pub(crate) fn sqp_agree<M: Model + Controller<f64>>(
         let moved = relative_gap(&flat, &z[..nu * nc]);
         // Started where the generated one started, it finds the same objective (or another
         // local minimum, counted).
-        let cold = sqp::<M>(&data, &start::<M>(&data), 100, 1e-11);
+        let cold = sqp::<M>(&data, &data.start_moves, 100, 1e-11);
         let mut t = tally.borrow_mut();
         t.cases += 1;
         t.active += usize::from(active(&case, &z));
@@ -215,15 +215,15 @@ fn obstacle_cases() -> impl Strategy<Value = Case> {
         prop::collection::vec(in_box(vec![0.2, -1.0, 0.05], vec![1.2, 1.0, 0.25]), 1..=4),
         prop::collection::vec(in_box(vec![0.0, -1.5], vec![1.0, 1.5]), 3),
     )
-        .prop_map(|(state, speed, obstacles, previous_moves)| Case {
+        .prop_map(|(state, speed, obstacles, start_moves)| Case {
             state,
             track: (1..=15)
                 .map(|k| vec![speed * 0.1 * k as f64, 0.0])
                 .collect(),
             input_reference: vec![0.0, 0.0],
-            previous_input: previous_moves[0].clone(),
+            previous_input: start_moves[0].clone(),
             params: vec![],
-            previous_moves,
+            start_moves,
             arrays: vec![obstacles],
         })
 }
@@ -281,13 +281,13 @@ fn soft_circle_is_optimal_for_the_witness() {
         (0.4..1.2f64, -0.3..0.3f64, 0.1..0.4f64),
         prop::collection::vec(in_box(vec![-1.0, -1.0], vec![1.0, 1.0]), 3),
     )
-        .prop_map(|(state, (cx, cy, r), previous_moves)| Case {
+        .prop_map(|(state, (cx, cy, r), start_moves)| Case {
             state,
             track: (1..=12).map(|k| vec![0.15 * k as f64, 0.0]).collect(),
             input_reference: vec![0.0, 0.0],
             previous_input: vec![0.0, 0.0],
             params: vec![cx, cy, r * r],
-            previous_moves,
+            start_moves,
             arrays: vec![],
         });
     // Active: a slack in use, or the constraint at its limit.
@@ -321,7 +321,7 @@ fn bicycle_cases() -> impl Strategy<Value = Case> {
         (0.2..1.2f64, -0.3..0.3f64),
         prop::collection::vec(in_box(vec![-2.0, -0.5], vec![2.0, 0.5]), 3),
     )
-        .prop_map(|(state, (speed, curve), previous_moves)| Case {
+        .prop_map(|(state, (speed, curve), start_moves)| Case {
             state,
             track: (1..=15)
                 .map(|k| {
@@ -331,9 +331,9 @@ fn bicycle_cases() -> impl Strategy<Value = Case> {
                 })
                 .collect(),
             input_reference: vec![0.0, 0.0],
-            previous_input: previous_moves[0].clone(),
+            previous_input: start_moves[0].clone(),
             params: vec![],
-            previous_moves,
+            start_moves,
             arrays: vec![],
         })
 }
@@ -355,7 +355,7 @@ proptest! {
     fn bicycle_rti_qp_equals_the_witness_qp(case in bicycle_cases()) {
         let mut c = Bicycle::new();
         solve_outcome(&mut c, &case).unwrap();
-        let view = mpc_runtime::reference::mpc::condensed::<Bicycle>(&case.data(), &start::<Bicycle>(&case.data()));
+        let view = mpc_runtime::reference::mpc::condensed::<Bicycle>(&case.data(), &case.data().start_moves);
         let qp = c.qp();
         let flat = |m: &Vec<Vec<f64>>| m.iter().flatten().copied().collect::<Vec<f64>>();
         prop_assert!(relative_gap(qp.h.as_flattened(), &flat(&view.h)) <= 1e-9, "H\n{:?}\n{:?}", qp.h, view.h);
@@ -373,7 +373,7 @@ proptest! {
     #[test]
     fn emitted_objective_and_gradient(case in obstacle_cases()) {
         let data = case.data();
-        let moves: [[f64; 2]; 3] = std::array::from_fn(|j| [case.previous_moves[j][0].clamp(0.0, 1.0), case.previous_moves[j][1]]);
+        let moves: [[f64; 2]; 3] = std::array::from_fn(|j| [case.start_moves[j][0].clamp(0.0, 1.0), case.start_moves[j][1]]);
         let state = ObstacleUnicycleState::from_array([case.state[0], case.state[1], case.state[2]]);
         let reference = ObstacleUnicycleReference {
             track: std::array::from_fn(|k| [case.track[k][0], case.track[k][1]]),
@@ -406,7 +406,7 @@ proptest! {
 /// sweeps for 3 x 3.
 #[test]
 fn semidefinite_parts_match_an_eigendecomposition() {
-    use mpc_runtime::psd::floor_eigenvalues;
+    use mpc_runtime::__private::psd::floor_eigenvalues;
     use nalgebra::DMatrix;
     fn expected(a: &DMatrix<f64>, floor: f64) -> DMatrix<f64> {
         let eig = a.clone().symmetric_eigen();
@@ -453,7 +453,7 @@ fn semidefinite_parts_match_an_eigendecomposition() {
     // clip_psd is the floor at zero.
     let packed = [1.0, 2.0, -1.0];
     assert_eq!(
-        mpc_runtime::psd::clip_psd::<f64, 2, 3>(&packed),
+        mpc_runtime::__private::psd::clip_psd::<f64, 2, 3>(&packed),
         floor_eigenvalues::<f64, 2, 3>(&packed, 0.0)
     );
 }
@@ -464,7 +464,7 @@ fn semidefinite_parts_match_an_eigendecomposition() {
 /// skipped), only the leading block counting.
 #[test]
 fn indefinite_blocks_are_the_ones_with_an_eigenvalue_below_the_floor() {
-    use mpc_runtime::psd::{RELATIVE_FLOOR, indefinite_block};
+    use mpc_runtime::__private::psd::{RELATIVE_FLOOR, indefinite_block};
     use nalgebra::DMatrix;
     let mut runner = TestRunner::new(config::cases(2000));
     let counts = std::cell::Cell::new([0usize; 2]);
@@ -592,8 +592,8 @@ fn exact_hessians_are_the_objectives() {
             }
             c.set_moves(&std::array::from_fn(|j| {
                 ObstacleUnicycleExactInput::from_array([
-                    case.previous_moves[j][0].clamp(0.0, 1.0),
-                    case.previous_moves[j][1],
+                    case.start_moves[j][0].clamp(0.0, 1.0),
+                    case.start_moves[j][1],
                 ])
             }));
             let Ok(step) = c.solve(&state, &reference, &params) else {
@@ -629,7 +629,7 @@ fn exact_hessians_are_the_objectives() {
         .step_by(3)
     {
         let r = &p.replan;
-        c.set_moves(&r.previous_moves);
+        c.set_moves(&r.start_moves);
         let step = c.solve(&r.state, &r.reference, &r.params).unwrap();
         if step.bound_projection > 1e-12 {
             continue;

@@ -62,13 +62,13 @@ fn cases(
         in_box(params.0, params.1),
     )
         .prop_map(
-            move |(state, goal, previous_moves, previous_input, params)| Case {
+            move |(state, goal, start_moves, previous_input, params)| Case {
                 state,
                 track: vec![goal; prediction],
                 input_reference: input_reference.clone(),
                 previous_input,
                 params,
-                previous_moves,
+                start_moves,
                 arrays: vec![],
             },
         )

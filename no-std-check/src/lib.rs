@@ -2,10 +2,16 @@
 //!
 //! CI builds this crate on its own (`cargo build -p mpc-no-std-check --target
 //! thumbv7em-none-eabihf`), so no feature of another workspace crate can bring `std` in.
+//! The crate depends on the runtime under another name and re-exports it, as a crate that
+//! wraps the toolkit would: `#[mpc(crate = ...)]` gives the expansion that path.
 #![no_std]
+
+/// The runtime, re-exported.
+pub use embedded_mpc as runtime;
 
 mpc_macros::mpc! {
     /// A cart on a rail: position and speed under a bounded force.
+    #[mpc(crate = crate::runtime)]
     pub controller Cart {
         states { p, v }
         inputs { f }

@@ -7,7 +7,7 @@ use crate::real::Real;
 ///
 /// Computing it is the only O(N^3) part of a solve. When `H` does not change between solves
 /// (a time-invariant MPC), compute it once, or have the code generator emit it as a constant
-/// through [`QpFactor::from_rows_of_l_inv`], and pass it to
+/// through the rows of `L^-1`, and pass it to
 /// [`DenseQpSolver::solve_factored`](super::DenseQpSolver::solve_factored).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct QpFactor<T, const N: usize> {
@@ -28,7 +28,7 @@ impl<T: Real, const N: usize> QpFactor<T, N> {
     }
 
     /// A factor computed elsewhere (by the code generator): row `k` of `L^-1` for each `k`.
-    pub const fn from_rows_of_l_inv(l_inv: [[T; N]; N]) -> Self {
+    pub(crate) const fn from_rows_of_l_inv(l_inv: [[T; N]; N]) -> Self {
         Self { l_inv }
     }
 
@@ -113,4 +113,11 @@ pub(crate) fn factorise_into<T: Real, const N: usize>(
         }
     }
     Ok(())
+}
+
+/// A factor the code generator computed: row `k` of `L^-1` for each `k` (unchecked).
+pub const fn factor_from_rows_of_l_inv<T: Real, const N: usize>(
+    l_inv: [[T; N]; N],
+) -> QpFactor<T, N> {
+    QpFactor::from_rows_of_l_inv(l_inv)
 }

@@ -24,7 +24,7 @@
 //! active upper bound, negative at an active lower bound.
 
 mod dual_active_set;
-mod factor;
+pub(crate) mod factor;
 mod problem;
 mod soft_first;
 

@@ -30,8 +30,9 @@ pub struct StepData {
     pub previous_input: Vec<f64>,
     /// Scalar run-time parameters.
     pub params: Vec<f64>,
-    /// The previous solution's moves (the nominal moves are taken from them by [`start`]).
-    pub previous_moves: Vec<Vec<f64>>,
+    /// The moves the solve starts from: the one-iteration modes' linearisation point and the
+    /// SQP's first iterate (a controller's `start_moves`, or what its `set_moves` set).
+    pub start_moves: Vec<Vec<f64>>,
     /// The run-time arrays' entries in use: per array, per entry, its fields.
     pub arrays: Vec<Vec<Vec<f64>>>,
 }
@@ -140,20 +141,10 @@ fn linearize<M: Model>(
     (next, a, b)
 }
 
-/// The nominal moves of controller `M`'s step: the previous moves as its
-/// [`WarmStart`](crate::mpc::WarmStart) takes them (shifted by one stage, the last held, by
-/// default): the one-iteration modes' linearisation point and the SQP's start.
-pub fn start<M: Model>(data: &StepData) -> Vec<Vec<f64>> {
-    let nc = data.previous_moves.len();
-    (0..nc)
-        .map(|j| data.previous_moves[M::DESCRIPTION.warm_start.source(j, nc)].clone())
-        .collect()
-}
-
 /// Builds and solves one step of controller `M`'s problem, linearised along its nominal
-/// moves ([`start`]: what modes `qp`, `ltv` and `rti` solve).
+/// moves ([`StepData::start_moves`]: what modes `qp`, `ltv` and `rti` solve).
 pub fn solve<M: Model>(data: &StepData) -> StepSolution {
-    solve_at::<M>(data, &start::<M>(data))
+    solve_at::<M>(data, &data.start_moves)
 }
 
 /// The step's uncondensed QP linearised along `moves` (one per move), solved by Clarabel.

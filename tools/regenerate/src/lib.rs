@@ -96,8 +96,7 @@ pub fn invocation(source: &str) -> Result<TokenStream, String> {
 
 fn expand_spec(spec: Spec) -> Result<(TokenStream, Duration), String> {
     let start = Instant::now();
-    let model = mpc_codegen::model::Model::new(spec).map_err(|e| e.to_string())?;
-    let tokens = mpc_codegen::emit::controller(&model).map_err(|e| e.to_string())?;
+    let tokens = mpc_codegen::expand_spec(spec).map_err(|e| e.to_string())?;
     Ok((tokens, start.elapsed()))
 }
 

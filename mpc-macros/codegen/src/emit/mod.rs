@@ -5,6 +5,7 @@
 mod code;
 pub(crate) mod records;
 mod solver;
+mod stubs;
 
 use proc_macro2::TokenStream;
 use quote::{format_ident, quote};
@@ -14,6 +15,7 @@ use crate::model::{Discretization, Limit, Lowered, Mode, Model, Quantity, WarmSt
 use code::straight_line;
 
 pub use code::StraightLine;
+pub use stubs::stubs;
 
 /// The code for one `mpc!` instance, or the mistakes only the generator can see (a `qp`
 /// model that is not linear, a Hessian that is not positive definite).
@@ -40,7 +42,7 @@ pub fn controller(model: &Model) -> syn::Result<TokenStream> {
              use `solver ltv;`",
         ));
     }
-    let records = records::records(model, &layout);
+    let records = records::records(&records::Shapes::new(model, &layout));
     let model_fns = functions.emit(model);
     let description = description(model, &layout);
     let npen = functions.penalties.len();

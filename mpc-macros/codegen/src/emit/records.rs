@@ -5,9 +5,8 @@ use proc_macro2::TokenStream;
 use quote::{format_ident, quote};
 use syn::Ident;
 
-use super::type_name;
 use crate::condense::Layout;
-use crate::model::{Model, Runtime};
+use crate::model::Model;
 
 /// A record of scalars named `fields`, with `to_array` and `from_array`.
 fn record(ty: &Ident, fields: &[Ident], doc: &str, vis: &syn::Visibility) -> TokenStream {
@@ -59,47 +58,93 @@ pub(crate) fn camel(name: &Ident) -> String {
         .collect()
 }
 
+/// What the records of one controller are made of: names and sizes, nothing else, so that
+/// the stubs emitted beside a mistake ([`super::stubs`]) have the same records as the
+/// controller would.
+pub struct Shapes {
+    /// The controller's name.
+    pub name: Ident,
+    /// Visibility of the records.
+    pub vis: syn::Visibility,
+    /// State names.
+    pub states: Vec<Ident>,
+    /// Input names.
+    pub inputs: Vec<Ident>,
+    /// Scalar run-time parameter names.
+    pub scalars: Vec<Ident>,
+    /// Run-time arrays: name, capacity and field names.
+    pub arrays: Vec<(Ident, usize, Vec<Ident>)>,
+    /// The reference window's column names.
+    pub columns: Vec<String>,
+    /// Prediction horizon.
+    pub prediction: usize,
+    /// Control moves.
+    pub control: usize,
+    /// Slack variables.
+    pub slacks: usize,
+}
+
+impl Shapes {
+    /// The records of a validated model.
+    pub fn new(model: &Model, layout: &Layout) -> Shapes {
+        Shapes {
+            name: model.name.clone(),
+            vis: model.vis.clone(),
+            states: model.states.clone(),
+            inputs: model.inputs.clone(),
+            scalars: model.scalars().cloned().collect(),
+            arrays: model
+                .arrays()
+                .map(|(n, c, f)| (n.clone(), c, f.to_vec()))
+                .collect(),
+            columns: layout
+                .reference
+                .iter()
+                .map(|q| crate::model::quantity_name(model, q))
+                .collect(),
+            prediction: layout.np,
+            control: layout.nc,
+            slacks: layout.slacks(),
+        }
+    }
+
+    fn type_name(&self, suffix: &str) -> Ident {
+        format_ident!("{}{}", self.name, suffix)
+    }
+}
+
 /// All records of one controller.
-pub fn records(model: &Model, layout: &Layout) -> TokenStream {
-    let name = &model.name;
-    let vis = &model.vis;
-    let state = type_name(model, "State");
-    let input = type_name(model, "Input");
-    let params = type_name(model, "Params");
-    let reference = type_name(model, "Reference");
+pub fn records(shapes: &Shapes) -> TokenStream {
+    let name = &shapes.name;
+    let vis = &shapes.vis;
+    let state = shapes.type_name("State");
+    let input = shapes.type_name("Input");
+    let params = shapes.type_name("Params");
+    let reference = shapes.type_name("Reference");
     let mut out = record(
         &state,
-        &model.states,
+        &shapes.states,
         &format!("The states of [`{name}`], by name."),
         vis,
     );
     out.extend(record(
         &input,
-        &model.inputs,
+        &shapes.inputs,
         &format!("The inputs of [`{name}`], by name."),
         vis,
     ));
     // Params: the scalars, then one `Slots` per array of records.
-    let mut scalars = Vec::new();
+    let scalars = &shapes.scalars;
     let mut arrays = Vec::new();
-    for r in &model.runtime {
-        match r {
-            Runtime::Scalar(n) => scalars.push(n.clone()),
-            Runtime::Array {
-                name: array,
-                capacity,
-                fields,
-            } => {
-                let entry = format_ident!("{}{}Entry", name, camel(array));
-                out.extend(record(
-                    &entry,
-                    fields,
-                    &format!("One entry of [`{name}`]'s run-time array `{array}`."),
-                    vis,
-                ));
-                arrays.push((array.clone(), entry, *capacity));
-            }
-        }
+    for (array, capacity, fields) in &shapes.arrays {
+        let entry = format_ident!("{}{}Entry", name, camel(array));
+        out.extend(record(
+            &entry,
+            fields,
+            &format!("One entry of [`{name}`]'s run-time array `{array}`."),
+            vis,
+        ));
+        arrays.push((array.clone(), entry, *capacity));
     }
     let np = scalars.len();
     let array_fields = arrays.iter().map(|(a, e, c)| {
@@ -164,12 +209,8 @@ pub fn records(model: &Model, layout: &Layout) -> TokenStream {
         }
     });
     // Reference: the window over stages 1..Np, the input reference, the previous input.
-    let (nr, npred) = (layout.reference.len(), layout.np);
-    let columns: Vec<String> = layout
-        .reference
-        .iter()
-        .map(|q| crate::model::quantity_name(model, q))
-        .collect();
+    let columns = &shapes.columns;
+    let (nr, npred) = (columns.len(), shapes.prediction);
     let ref_doc = format!(
         "What [`{name}`] tracks at one solve. `track[k]` is the reference for stage `k + 1` \
          (`k = 0..{npred}`), over the columns `[{}]`.",
@@ -204,47 +245,14 @@ pub fn records(model: &Model, layout: &Layout) -> TokenStream {
             }
         }
     });
-    // Step: the answer.
-    let step = type_name(model, "Step");
-    let (nc, nsl) = (layout.nc, layout.slacks());
+    // Step: the answer, the runtime's record with this controller's.
+    let step = shapes.type_name("Step");
+    let (nc, nsl) = (shapes.control, shapes.slacks);
     let step_doc = format!("The answer of [`{name}::solve`].");
     out.extend(quote! {
         #[doc = #step_doc]
-        #[derive(Clone, Copy, Debug, PartialEq)]
-        #vis struct #step<T = f64> {
-            /// The input to apply now: the first move.
-            pub input: #input<T>,
-            /// All moves; the last is held to the end of the horizon.
-            pub moves: [#input<T>; #nc],
-            /// The predicted states `x_1 .. x_Np`: the model simulated under the moves.
-            pub states: [#state<T>; #npred],
-            /// The slacks of the soft bounds (bound, side, then stage order).
-            pub slacks: [T; #nsl],
-            /// The objective of the returned moves (the model simulated).
-            pub objective: T,
-            /// Linearisations solved as QPs: SQP iterations (1 in the other modes).
-            pub iterations: usize,
-            /// QP working-set changes, over all iterations.
-            pub qp_iterations: usize,
-            /// The scaled KKT residual: at the returned moves for `sqp`, at the linearisation
-            /// point for the one-iteration modes.
-            pub kkt_residual: T,
-            /// The last line-search step (1 for a full step, and in the modes without one).
-            pub step_length: T,
-            /// How the solve ended.
-            pub status: ::mpc_runtime::mpc::Status,
-            /// The largest violation of an increment row (0 when converged).
-            pub max_row_violation: T,
-            /// How far the QP's moves lay outside the hard input bounds before they were
-            /// put onto them (at most the QP's tolerance): the raw solver output's
-            /// violation, since nothing else moves the inputs.
-            pub bound_projection: T,
-            /// Arithmetic operations of this solve: the generated part counted in the macro
-            /// for each pass the solve made (linearisations, adjoint gradients, objectives;
-            /// a penalty over an array for one entry), the QP solver's part estimated from
-            /// its iterations.
-            pub operations: usize,
-        }
+        #vis type #step<T = f64> =
+            ::mpc_runtime::mpc::Step<T, #input<T>, #state<T>, #nc, #npred, #nsl>;
     });
     out
 }

@@ -634,7 +634,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
             let rows = l_inv.iter().map(|r| quote!([ #( #r ),* ]));
             (
                 quote!(factor: #rt::qp::QpFactor<T, #n>,),
-                quote!(factor: #rt::qp::QpFactor::from_rows_of_l_inv(
+                quote!(factor: #rt::__private::factor_from_rows_of_l_inv(
                     #name::FACTOR.map(|row| row.map(<T as #real>::from_f64))
                 ),),
                 quote! {
@@ -678,7 +678,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
         let entries = penalty_entries(model, pf);
         // The exact Hessian takes the penalty's own; Gauss-Newton its semidefinite part.
         let clip = (!layout.exact_hessian)
-            .then(|| quote!(let hess = #rt::psd::clip_psd::<T, #na, #nh>(&hess);));
+            .then(|| quote!(let hess = #rt::__private::clip_psd::<T, #na, #nh>(&hess);));
         penalty_stage.extend(quote! {
             let mut h = [#zero; #nh];
             let mut g = [#zero; #na];
@@ -1013,21 +1013,29 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
     let (nominal, taken) = match model.warm_start {
         WarmStart::Shift => (
             "the previous moves shifted by one stage",
-            "shifted by one stage first",
+            "shifted by one stage",
         ),
-        WarmStart::Previous => ("the previous moves as they were", "as they are"),
+        WarmStart::Previous => ("the previous moves as they were", "as they were"),
     };
-    let (moves_doc, set_moves_doc) = if model.mode == Mode::Qp {
+    let moves_doc = "The moves of the last successful solve.";
+    let (start_doc, set_moves_doc) = if model.mode == Mode::Qp {
         (
-            "The moves of the last successful solve.".to_string(),
-            "Sets the moves (a linear model's solve does not start from them).".to_string(),
+            "The moves the next solve would start from (a linear model's solve does not use \
+             them): the last answer's, or what [`Self::set_moves`] set."
+                .to_string(),
+            "Sets the moves the next solve starts from (a linear model's solve does not use \
+             them)."
+                .to_string(),
         )
     } else {
         (
             format!(
-                "The moves of the last successful solve (the next solve starts from them, {taken})."
+                "The moves the next solve starts from: the last answer's moves {taken}, or \
+                 exactly what [`Self::set_moves`] set since."
             ),
-            format!("Sets the moves the next solve starts from ({taken})."),
+            "Sets exactly the moves the next solve starts from (its nominal moves: the \
+             linearisation point, or the SQP's first iterate)."
+                .to_string(),
         )
     };
     let how = match model.mode {
@@ -1088,14 +1096,14 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 let fh = format_ident!("pen{}_h", j);
                 let na = pf.args.len();
                 let nh = na * (na + 1) / 2;
-                quote!(self.#fh[k] = #rt::psd::clip_psd::<T, #na, #nh>(&self.#fh[k]);)
+                quote!(self.#fh[k] = #rt::__private::clip_psd::<T, #na, #nh>(&self.#fh[k]);)
             })
             .collect();
         quote! {
             let mut gauss_newton = false;
             loop {
                 #condense
-                if gauss_newton || !#rt::psd::indefinite_block::<T, #n, #nuc>(&self.qp.h) {
+                if gauss_newton || !#rt::__private::indefinite_block::<T, #n, #nuc>(&self.qp.h) {
                     break;
                 }
                 gauss_newton = true;
@@ -1112,7 +1120,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
             // Positive definite unless the Gauss-Newton terms replaced it: only those can
             // still have an eigenvalue below the floor.
             if gauss_newton {
-                #rt::psd::convexify_block::<T, #n, #nuc, #pairs>(&mut self.qp.h);
+                #rt::__private::convexify_block::<T, #n, #nuc, #pairs>(&mut self.qp.h);
             }
         }
     } else {
@@ -1123,6 +1131,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
         solver: #solver_type,
         #factor_field
         moves: [[T; #nu]; #nc],
+        start: [[T; #nu]; #nc],
         ubar: [T; #nuc],
         xbar: [[T; #ns]; #np1],
         jac: [[T; #nj]; #np],
@@ -1181,6 +1190,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                     solver: ::core::default::Default::default(),
                     #factor_init
                     moves: [[#zero; #nu]; #nc],
+                    start: [[#zero; #nu]; #nc],
                     ubar: [#zero; #nuc],
                     xbar: [[#zero; #ns]; #np1],
                     jac: [[#zero; #nj]; #np],
@@ -1207,6 +1217,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
             /// Forgets the previous solution: the next solve starts cold, from zero moves.
             pub fn reset(&mut self) {
                 self.moves = [[#zero; #nu]; #nc];
+                self.start = [[#zero; #nu]; #nc];
                 self.solver.reset();
             }
 
@@ -1215,9 +1226,14 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 self.moves.map(#input::from_array)
             }
 
+            #[doc = #start_doc]
+            pub fn start_moves(&self) -> [#input<T>; #nc] {
+                self.start.map(#input::from_array)
+            }
+
             #[doc = #set_moves_doc]
             pub fn set_moves(&mut self, moves: &[#input<T>; #nc]) {
-                self.moves = moves.map(|m| m.to_array());
+                self.start = moves.map(|m| m.to_array());
             }
 
             /// The QP of the last linearisation (the tests compare it with the witness's); after
@@ -1484,13 +1500,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 Self::check(state, reference, params)?;
                 // The warm start a failed step puts back.
                 let warm = self.solver.warm_start();
-                // Nominal moves: the previous ones, as the warm start takes them.
-                for j in 0..#nc {
-                    let src = #warm_start.source(j, #nc);
-                    for i in 0..#nu {
-                        self.ubar[j * #nu + i] = self.moves[src][i];
-                    }
-                }
+                self.ubar.copy_from_slice(self.start.as_flattened());
                 let mut merit = self.linearize_at(state, reference, params)?;
                 // The model's operations of this solve, pass by pass.
                 let mut operations = #name::GENERATED_OPERATIONS;
@@ -1626,6 +1636,8 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 } else {
                     ::core::array::from_fn(|s| self.z[#nuc + s])
                 };
+                self.start = self.moves;
+                #warm_start.apply(&mut self.start);
                 let status = if converged { #rt::mpc::Status::Converged } else { #rt::mpc::Status::MaxIterations };
                 Ok(#step {
                     input: #input::from_array(self.moves[0]),
@@ -1734,7 +1746,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 if moves.len() != #nuc {
                     return Err(#rt::mpc::SolveError::Dimensions);
                 }
-                self.moves = ::core::array::from_fn(|j| ::core::array::from_fn(|i| moves[j * #nu + i]));
+                self.start = ::core::array::from_fn(|j| ::core::array::from_fn(|i| moves[j * #nu + i]));
                 Ok(())
             }
 

@@ -6,6 +6,8 @@
 //!
 //! ```text
 //! spec        = { attribute } [ vis ] "controller" Ident "{" { section } "}"
+//!               (attributes pass to the controller struct, but for `#[mpc(crate = path)]`,
+//!               the path the expansion reaches the runtime by, `::mpc_runtime` by default)
 //! section     = "states" "{" names "}"
 //!             | "inputs" "{" names "}"
 //!             | "params" "{" Ident "=" number { "," Ident "=" number } [ "," ] "}"
@@ -51,6 +53,9 @@ use expr::parse_number_literal;
 pub struct Spec {
     /// Attributes, doc comments among them, carried to the controller struct.
     pub attrs: Vec<Attribute>,
+    /// `#[mpc(crate = path)]`: the path the expansion reaches the runtime by (default
+    /// `::mpc_runtime`), for a crate that depends on it through a re-export.
+    pub krate: Option<syn::Path>,
     /// Visibility of the generated items.
     pub vis: Visibility,
     /// The `controller` keyword.
@@ -217,7 +222,8 @@ const SECTIONS: &str = "`states`, `inputs`, `params`, `runtime`, `outputs`, `let
 
 impl Parse for Spec {
     fn parse(input: ParseStream) -> syn::Result<Self> {
-        let attrs = input.call(Attribute::parse_outer)?;
+        let mut attrs = input.call(Attribute::parse_outer)?;
+        let krate = take_crate_path(&mut attrs)?;
         let vis: Visibility = input.parse()?;
         let keyword: Ident = input
             .parse()
@@ -240,12 +246,35 @@ impl Parse for Spec {
         }
         Ok(Spec {
             attrs,
+            krate,
             vis,
             keyword,
             name,
             sections,
         })
     }
+}
+
+/// Removes the `#[mpc(...)]` attributes and returns the runtime path one of them gives:
+/// `#[mpc(crate = path)]`, the path also accepted as a string (as serde's).
+fn take_crate_path(attrs: &mut Vec<Attribute>) -> syn::Result<Option<syn::Path>> {
+    let mut krate = None;
+    for attr in attrs.iter().filter(|a| a.path().is_ident("mpc")) {
+        attr.parse_nested_meta(|meta| {
+            if !meta.path.is_ident("crate") {
+                return Err(meta.error("expected `crate = path::to::mpc_runtime`"));
+            }
+            let value = meta.value()?;
+            krate = Some(if value.peek(syn::LitStr) {
+                value.parse::<syn::LitStr>()?.parse()?
+            } else {
+                value.parse()?
+            });
+            Ok(())
+        })?;
+    }
+    attrs.retain(|a| !a.path().is_ident("mpc"));
+    Ok(krate)
 }
 
 fn parse_section(input: ParseStream) -> syn::Result<Section> {

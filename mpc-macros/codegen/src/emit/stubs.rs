@@ -1,0 +1,168 @@
+//! What the macro emits beside a mistake in the specification: the controller's types with
+//! the names and sizes the specification declares, and methods without bodies, so that code
+//! using them compiles as far as the types go and one mistake in the spec is one error.
+//! Sizes the spec does not state legibly are taken as 1 (0 for the slacks).
+
+use proc_macro2::TokenStream;
+use quote::{format_ident, quote};
+use syn::Ident;
+
+use super::records::{Shapes, records};
+use crate::parse::{Section, Spec};
+
+/// The records and the controller of `spec`, as stubs.
+pub fn stubs(spec: &Spec) -> TokenStream {
+    let shapes = shapes(spec);
+    let records = records(&shapes);
+    let (name, vis, attrs) = (&spec.name, &spec.vis, &spec.attrs);
+    let ty = |suffix: &str| format_ident!("{}{}", name, suffix);
+    let (state, input, params, reference, step) = (
+        ty("State"),
+        ty("Input"),
+        ty("Params"),
+        ty("Reference"),
+        ty("Step"),
+    );
+    let (ns, nu, np) = (
+        shapes.states.len(),
+        shapes.inputs.len(),
+        shapes.scalars.len(),
+    );
+    let (horizon, moves, nr) = (shapes.prediction, shapes.control, shapes.columns.len());
+    let rt = quote!(::mpc_runtime);
+    let absent = quote!(::core::unimplemented!(
+        "the `mpc!` specification has mistakes"
+    ));
+    quote! {
+        #( #attrs )*
+        #[derive(Clone, Debug, Default)]
+        #vis struct #name<T = f64> {
+            _scalar: ::core::marker::PhantomData<T>,
+        }
+
+        #records
+
+        impl #name {
+            /// Number of states.
+            pub const STATES: usize = #ns;
+            /// Number of inputs.
+            pub const INPUTS: usize = #nu;
+            /// Number of scalar run-time parameters.
+            pub const PARAMS: usize = #np;
+            /// Prediction horizon `Np`.
+            pub const HORIZON: usize = #horizon;
+            /// Control moves `Nc`.
+            pub const MOVES: usize = #moves;
+            /// Columns of the reference window.
+            pub const REFERENCE: usize = #nr;
+
+            /// A controller in `f64`.
+            pub fn new() -> Self {
+                #absent
+            }
+
+            /// The discrete model over one sample.
+            pub fn step<S: #rt::Scalar>(x: &[S; #ns], u: &[S; #nu], p: &[S; #np]) -> [S; #ns] {
+                #absent
+            }
+        }
+
+        impl<T: #rt::Real + #rt::Scalar> #name<T> {
+            /// Solves one step.
+            pub fn solve(
+                &mut self,
+                state: &#state<T>,
+                reference: &#reference<T>,
+                params: &#params<T>,
+            ) -> Result<#step<T>, #rt::mpc::SolveError> {
+                #absent
+            }
+
+            /// Forgets the previous solution.
+            pub fn reset(&mut self) {
+                #absent
+            }
+
+            /// The moves of the last successful solve.
+            pub fn moves(&self) -> [#input<T>; #moves] {
+                #absent
+            }
+
+            /// The moves the next solve starts from.
+            pub fn start_moves(&self) -> [#input<T>; #moves] {
+                #absent
+            }
+
+            /// Sets the moves the next solve starts from.
+            pub fn set_moves(&mut self, moves: &[#input<T>; #moves]) {
+                #absent
+            }
+        }
+    }
+}
+
+/// The record shapes the specification declares, read off its sections without checking.
+fn shapes(spec: &Spec) -> Shapes {
+    let mut shapes = Shapes {
+        name: spec.name.clone(),
+        vis: spec.vis.clone(),
+        states: Vec::new(),
+        inputs: Vec::new(),
+        scalars: Vec::new(),
+        arrays: Vec::new(),
+        columns: Vec::new(),
+        prediction: 1,
+        control: 0,
+        slacks: 0,
+    };
+    for section in &spec.sections {
+        match section {
+            Section::States(_, names) => shapes.states.extend(names.iter().cloned()),
+            Section::Inputs(_, names) => shapes.inputs.extend(names.iter().cloned()),
+            Section::Runtime(_, params) => {
+                for p in params {
+                    match &p.array {
+                        None => shapes.scalars.push(p.name.clone()),
+                        Some((capacity, fields)) => shapes.arrays.push((
+                            p.name.clone(),
+                            capacity.base10_parse().unwrap_or(1),
+                            fields.clone(),
+                        )),
+                    }
+                }
+            }
+            Section::Horizon(_, options) => {
+                for o in options {
+                    let v = o.value.value;
+                    let count = (v >= 1.0 && v.fract() == 0.0 && v <= 10_000.0).then_some(v);
+                    match (o.name.to_string().as_str(), count) {
+                        ("prediction", Some(v)) => shapes.prediction = v as usize,
+                        ("control", Some(v)) => shapes.control = v as usize,
+                        _ => {}
+                    }
+                }
+            }
+            Section::Cost(_, terms, _) => {
+                let tracked = terms
+                    .iter()
+                    .filter(|t| t.kind == "track" || t.kind == "terminal")
+                    .flat_map(|t| t.targets.iter().flatten());
+                for target in tracked {
+                    push_new(&mut shapes.columns, target);
+                }
+            }
+            _ => {}
+        }
+    }
+    if shapes.control == 0 || shapes.control > shapes.prediction {
+        shapes.control = shapes.prediction;
+    }
+    shapes
+}
+
+fn push_new(columns: &mut Vec<String>, name: &Ident) {
+    let name = name.to_string();
+    if !columns.contains(&name) {
+        columns.push(name);
+    }
+}
