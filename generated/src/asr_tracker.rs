@@ -7,22 +7,16 @@
 ///The controller's workspace: its QP (88 variables, 82 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`AsrTracker::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct AsrTracker<T = f64> {
-    qp: ::mpc_runtime::qp::QpProblem<T, 88usize, 82usize>,
-    solver: ::mpc_runtime::qp::SoftQpSolver<T, 88usize, 8usize, 82usize>,
-    moves: [[T; 4usize]; 2usize],
-    start: [[T; 4usize]; 2usize],
-    ubar: [T; 8usize],
-    xbar: [[T; 5usize]; 21usize],
-    jac: [[T; 29usize]; 20usize],
-    obs: [[T; 5usize]; 20usize],
-    obs_jac: [[T; 0usize]; 20usize],
-    offset: [T; 80usize],
-    sens: [[T; 8usize]; 5usize],
-    hsum: [[T; 8usize]; 8usize],
-    gsum: [T; 8usize],
-    z: [T; 88usize],
-    y_bounds: [T; 88usize],
-    y_rows: [T; 82usize],
+    solver: ::mpc_runtime::__private::Solver<
+        T,
+        AsrTrackerKernels<T>,
+        ::mpc_runtime::qp::SoftQpSolver<T, 88usize, 8usize, 82usize>,
+        4usize,
+        2usize,
+        8usize,
+        88usize,
+        82usize,
+    >,
 }
 ///The states of [`AsrTracker`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -55,6 +49,14 @@ impl<S: Copy> AsrTrackerState<S> {
         }
     }
 }
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 5usize> for AsrTrackerState<S> {
+    fn to_array(&self) -> [S; 5usize] {
+        AsrTrackerState::to_array(self)
+    }
+    fn from_array(values: [S; 5usize]) -> Self {
+        AsrTrackerState::from_array(values)
+    }
+}
 ///The inputs of [`AsrTracker`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct AsrTrackerInput<S = f64> {
@@ -83,6 +85,14 @@ impl<S: Copy> AsrTrackerInput<S> {
         }
     }
 }
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 4usize> for AsrTrackerInput<S> {
+    fn to_array(&self) -> [S; 4usize] {
+        AsrTrackerInput::to_array(self)
+    }
+    fn from_array(values: [S; 4usize]) -> Self {
+        AsrTrackerInput::from_array(values)
+    }
+}
 ///One entry of [`AsrTracker`]'s run-time array `obstacles`.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct AsrTrackerObstaclesEntry<S = f64> {
@@ -106,6 +116,14 @@ impl<S: Copy> AsrTrackerObstaclesEntry<S> {
             y: values[1usize],
             radius: values[2usize],
         }
+    }
+}
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize> for AsrTrackerObstaclesEntry<S> {
+    fn to_array(&self) -> [S; 3usize] {
+        AsrTrackerObstaclesEntry::to_array(self)
+    }
+    fn from_array(values: [S; 3usize]) -> Self {
+        AsrTrackerObstaclesEntry::from_array(values)
     }
 }
 ///The run-time parameters of [`AsrTracker`], given at each solve.
@@ -4201,31 +4219,21 @@ impl<T> ::mpc_runtime::mpc::Model for AsrTracker<T> {
         panic!("{} has no penalty {j}", "AsrTracker")
     }
 }
-impl AsrTracker {
-    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-    pub fn new() -> Self {
-        Self::default()
-    }
-    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing), counted in the macro (a penalty over an array for
-    /// one entry).
-    pub const GENERATED_OPERATIONS: usize = 59772usize;
-    /// Arithmetic operations of one adjoint gradient with the objective (the
-    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
-    pub const GRADIENT_OPERATIONS: usize = 52044usize;
-    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
-    pub const OBJECTIVE_OPERATIONS: usize = 11688usize;
-    /// Whether the condensing code is unrolled over the stages (else a loop).
-    pub const UNROLLED: bool = false;
+///The kernels of [`AsrTracker`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct AsrTrackerKernels<T> {
+    xbar: [[T; 5usize]; 21usize],
+    jac: [[T; 29usize]; 20usize],
+    obs: [[T; 5usize]; 20usize],
+    obs_jac: [[T; 0usize]; 20usize],
+    offset: [T; 80usize],
+    sens: [[T; 8usize]; 5usize],
+    hsum: [[T; 8usize]; 8usize],
+    gsum: [T; 8usize],
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for AsrTracker<T> {
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for AsrTrackerKernels<T> {
     fn default() -> Self {
-        let mut c = Self {
-            qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
-            solver: ::core::default::Default::default(),
-            moves: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize],
-            start: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize],
-            ubar: [<T as ::mpc_runtime::Real>::ZERO; 8usize],
+        Self {
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 21usize],
             jac: [[<T as ::mpc_runtime::Real>::ZERO; 29usize]; 20usize],
             obs: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 20usize],
@@ -4234,99 +4242,61 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for AsrTracker<T> {
             sens: [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 5usize],
             hsum: [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 8usize],
             gsum: [<T as ::mpc_runtime::Real>::ZERO; 8usize],
-            z: [<T as ::mpc_runtime::Real>::ZERO; 88usize],
-            y_bounds: [<T as ::mpc_runtime::Real>::ZERO; 88usize],
-            y_rows: [<T as ::mpc_runtime::Real>::ZERO; 82usize],
-        };
-        c.init();
-        c
+        }
     }
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
-    #[allow(clippy::all)]
-    fn init(&mut self) {
+#[allow(clippy::all, unused_variables, unused_mut)]
+impl<
+    T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+> ::mpc_runtime::__private::Kernels<T, 4usize, 2usize, 88usize, 82usize>
+for AsrTrackerKernels<T> {
+    type State = AsrTrackerState<T>;
+    type Reference = AsrTrackerReference<T>;
+    type Params = AsrTrackerParams<T>;
+    type States = [[T; 5usize]; 20usize];
+    const LINEARIZATION_OPERATIONS: usize = AsrTracker::GENERATED_OPERATIONS;
+    const GRADIENT_OPERATIONS: usize = AsrTracker::GRADIENT_OPERATIONS;
+    const OBJECTIVE_OPERATIONS: usize = AsrTracker::OBJECTIVE_OPERATIONS;
+    fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 88usize, 82usize>) {
         for k in 0..20usize {
             let (v, r) = (8usize + 0usize + k, 0usize + k);
-            self.qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
-            self.qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(1000.0);
-            self.qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            self.qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
+            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
+            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(1000.0);
+            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
         }
         for k in 0..20usize {
             let (v, r) = (8usize + 20usize + k, 20usize + k);
-            self.qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
-            self.qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(1000.0);
-            self.qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            self.qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(-1.0);
+            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
+            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(1000.0);
+            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(-1.0);
         }
         for k in 0..20usize {
             let (v, r) = (8usize + 40usize + k, 40usize + k);
-            self.qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
-            self.qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(1000.0);
-            self.qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            self.qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
+            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
+            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(1000.0);
+            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
         }
         for k in 0..20usize {
             let (v, r) = (8usize + 60usize + k, 60usize + k);
-            self.qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
-            self.qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(1000.0);
-            self.qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            self.qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(-1.0);
+            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
+            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(1000.0);
+            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(-1.0);
         }
         for j in 1..2usize {
             let r = 80usize + (j - 1) * 2usize + 0usize;
-            self.qp.a[r][j * 4usize + 0usize] = <T as ::mpc_runtime::Real>::ONE;
-            self.qp.a[r][(j - 1) * 4usize + 0usize] = -<T as ::mpc_runtime::Real>::ONE;
+            qp.a[r][j * 4usize + 0usize] = <T as ::mpc_runtime::Real>::ONE;
+            qp.a[r][(j - 1) * 4usize + 0usize] = -<T as ::mpc_runtime::Real>::ONE;
         }
         for j in 1..2usize {
             let r = 80usize + (j - 1) * 2usize + 1usize;
-            self.qp.a[r][j * 4usize + 1usize] = <T as ::mpc_runtime::Real>::ONE;
-            self.qp.a[r][(j - 1) * 4usize + 1usize] = -<T as ::mpc_runtime::Real>::ONE;
+            qp.a[r][j * 4usize + 1usize] = <T as ::mpc_runtime::Real>::ONE;
+            qp.a[r][(j - 1) * 4usize + 1usize] = -<T as ::mpc_runtime::Real>::ONE;
         }
     }
-    /// Forgets the previous solution: the next solve starts cold, from zero moves.
-    pub fn reset(&mut self) {
-        self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize];
-        self.start = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize];
-        self.solver.reset();
-    }
-    ///The moves of the last successful solve.
-    pub fn moves(&self) -> [AsrTrackerInput<T>; 2usize] {
-        self.moves.map(AsrTrackerInput::from_array)
-    }
-    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
-    pub fn start_moves(&self) -> [AsrTrackerInput<T>; 2usize] {
-        self.start.map(AsrTrackerInput::from_array)
-    }
-    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
-    pub fn set_moves(&mut self, moves: &[AsrTrackerInput<T>; 2usize]) {
-        self.start = moves.map(|m| m.to_array());
-    }
-    /// The QP of the last linearisation (the tests compare it with the witness's); after
-    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
-    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 88usize, 82usize> {
-        &self.qp
-    }
-    /// The QP a solve would build at `moves`: the model linearised and condensed along
-    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
-    /// at the iterate before its answer when it stopped on the gradient alone).
-    /// Changes the linearisation, not the moves or the warm start.
-    pub fn qp_at(
-        &mut self,
-        state: &AsrTrackerState<T>,
-        moves: &[[T; 4usize]; 2usize],
-        reference: &AsrTrackerReference<T>,
-        params: &AsrTrackerParams<T>,
-    ) -> Result<
-        &::mpc_runtime::qp::QpProblem<T, 88usize, 82usize>,
-        ::mpc_runtime::mpc::SolveError,
-    > {
-        Self::check(state, reference, params)?;
-        self.ubar.copy_from_slice(moves.as_flattened());
-        self.linearize_at(state, reference, params)?;
-        Ok(&self.qp)
-    }
-    /// `Err` for a non-finite argument.
     fn check(
         state: &AsrTrackerState<T>,
         reference: &AsrTrackerReference<T>,
@@ -4350,14 +4320,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
         }
         Ok(())
     }
-    /// Simulates and linearises the model along the nominal moves `self.ubar`,
-    /// evaluates the penalties, condenses, and sets the QP's bounds; returns the
-    /// objective of the nominal moves, [`Self::objective`]'s sums in its order, from
-    /// the values the linearisation computes anyway (the SQP's line search needs no
-    /// other pass at a point it linearises).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    fn linearize_at(
+    fn linearize(
         &mut self,
+        moves: &[[T; 4usize]; 2usize],
         state: &AsrTrackerState<T>,
         reference: &AsrTrackerReference<T>,
         params: &AsrTrackerParams<T>,
@@ -4372,8 +4337,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
         let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..20usize {
-            let m = k.min(1usize);
-            let u: [T; 4usize] = ::core::array::from_fn(|i| self.ubar[m * 4usize + i]);
+            let u = moves[k.min(1usize)];
             let (next, jac) = AsrTracker::linearize(&self.xbar[k], &u, &p);
             finite_model = finite_model & finite(&jac);
             self.jac[k] = jac;
@@ -4410,14 +4374,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
                     += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
                         + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
             }
-            if k + 1 == 20usize {}
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             self.xbar[k + 1] = next;
         }
-        let moves: [[T; 4usize]; 2usize] = ::core::array::from_fn(|j| ::core::array::from_fn(|
-            i|
-        self.ubar[j * 4usize + i]));
         for j in 0..2usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
@@ -4453,15 +4413,25 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
         if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
+        Ok(cost)
+    }
+    fn condense(
+        &mut self,
+        qp: &mut ::mpc_runtime::qp::QpProblem<T, 88usize, 82usize>,
+        moves: &[[T; 4usize]; 2usize],
+        reference: &AsrTrackerReference<T>,
+    ) {
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
         {
-            let c0: T = self.ubar[0usize];
-            let c1: T = self.ubar[1usize];
-            let c2: T = self.ubar[2usize];
-            let c3: T = self.ubar[3usize];
-            let c4: T = self.ubar[4usize];
-            let c5: T = self.ubar[5usize];
-            let c6: T = self.ubar[6usize];
-            let c7: T = self.ubar[7usize];
+            let c0: T = moves[0usize][0usize];
+            let c1: T = moves[0usize][1usize];
+            let c2: T = moves[0usize][2usize];
+            let c3: T = moves[0usize][3usize];
+            let c4: T = moves[1usize][0usize];
+            let c5: T = moves[1usize][1usize];
+            let c6: T = moves[1usize][2usize];
+            let c7: T = moves[1usize][3usize];
             let c8: T = uref[0usize];
             let c9: T = uref[1usize];
             let c10: T = uref[2usize];
@@ -4574,14 +4544,14 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
         self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 5usize];
         for k in 0..19usize {
             {
-                let c0: T = self.ubar[0usize];
-                let c1: T = self.ubar[1usize];
-                let c2: T = self.ubar[2usize];
-                let c3: T = self.ubar[3usize];
-                let c4: T = self.ubar[4usize];
-                let c5: T = self.ubar[5usize];
-                let c6: T = self.ubar[6usize];
-                let c7: T = self.ubar[7usize];
+                let c0: T = moves[0usize][0usize];
+                let c1: T = moves[0usize][1usize];
+                let c2: T = moves[0usize][2usize];
+                let c3: T = moves[0usize][3usize];
+                let c4: T = moves[1usize][0usize];
+                let c5: T = moves[1usize][1usize];
+                let c6: T = moves[1usize][2usize];
+                let c7: T = moves[1usize][3usize];
                 let c9: T = self.sens[0usize][0usize];
                 let c10: T = self.sens[0usize][1usize];
                 let c11: T = self.sens[0usize][2usize];
@@ -5328,41 +5298,41 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
                 self.gsum[5usize] = c665;
                 self.gsum[6usize] = c680;
                 self.gsum[7usize] = c697;
-                self.qp.a[0usize + k][0usize] = c295;
-                self.qp.a[0usize + k][1usize] = c298;
-                self.qp.a[0usize + k][2usize] = c301;
-                self.qp.a[0usize + k][3usize] = c304;
-                self.qp.a[0usize + k][4usize] = c307;
-                self.qp.a[0usize + k][5usize] = c310;
-                self.qp.a[0usize + k][6usize] = c313;
-                self.qp.a[0usize + k][7usize] = c316;
+                qp.a[0usize + k][0usize] = c295;
+                qp.a[0usize + k][1usize] = c298;
+                qp.a[0usize + k][2usize] = c301;
+                qp.a[0usize + k][3usize] = c304;
+                qp.a[0usize + k][4usize] = c307;
+                qp.a[0usize + k][5usize] = c310;
+                qp.a[0usize + k][6usize] = c313;
+                qp.a[0usize + k][7usize] = c316;
                 self.offset[0usize + k] = c404;
-                self.qp.a[20usize + k][0usize] = c295;
-                self.qp.a[20usize + k][1usize] = c298;
-                self.qp.a[20usize + k][2usize] = c301;
-                self.qp.a[20usize + k][3usize] = c304;
-                self.qp.a[20usize + k][4usize] = c307;
-                self.qp.a[20usize + k][5usize] = c310;
-                self.qp.a[20usize + k][6usize] = c313;
-                self.qp.a[20usize + k][7usize] = c316;
+                qp.a[20usize + k][0usize] = c295;
+                qp.a[20usize + k][1usize] = c298;
+                qp.a[20usize + k][2usize] = c301;
+                qp.a[20usize + k][3usize] = c304;
+                qp.a[20usize + k][4usize] = c307;
+                qp.a[20usize + k][5usize] = c310;
+                qp.a[20usize + k][6usize] = c313;
+                qp.a[20usize + k][7usize] = c316;
                 self.offset[20usize + k] = c404;
-                self.qp.a[40usize + k][0usize] = c319;
-                self.qp.a[40usize + k][1usize] = c322;
-                self.qp.a[40usize + k][2usize] = c325;
-                self.qp.a[40usize + k][3usize] = c328;
-                self.qp.a[40usize + k][4usize] = c331;
-                self.qp.a[40usize + k][5usize] = c334;
-                self.qp.a[40usize + k][6usize] = c337;
-                self.qp.a[40usize + k][7usize] = c340;
+                qp.a[40usize + k][0usize] = c319;
+                qp.a[40usize + k][1usize] = c322;
+                qp.a[40usize + k][2usize] = c325;
+                qp.a[40usize + k][3usize] = c328;
+                qp.a[40usize + k][4usize] = c331;
+                qp.a[40usize + k][5usize] = c334;
+                qp.a[40usize + k][6usize] = c337;
+                qp.a[40usize + k][7usize] = c340;
                 self.offset[40usize + k] = c420;
-                self.qp.a[60usize + k][0usize] = c319;
-                self.qp.a[60usize + k][1usize] = c322;
-                self.qp.a[60usize + k][2usize] = c325;
-                self.qp.a[60usize + k][3usize] = c328;
-                self.qp.a[60usize + k][4usize] = c331;
-                self.qp.a[60usize + k][5usize] = c334;
-                self.qp.a[60usize + k][6usize] = c337;
-                self.qp.a[60usize + k][7usize] = c340;
+                qp.a[60usize + k][0usize] = c319;
+                qp.a[60usize + k][1usize] = c322;
+                qp.a[60usize + k][2usize] = c325;
+                qp.a[60usize + k][3usize] = c328;
+                qp.a[60usize + k][4usize] = c331;
+                qp.a[60usize + k][5usize] = c334;
+                qp.a[60usize + k][6usize] = c337;
+                qp.a[60usize + k][7usize] = c340;
                 self.offset[60usize + k] = c420;
             }
         }
@@ -5370,14 +5340,14 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
             let k: usize = 19usize;
             {
                 {
-                    let c0: T = self.ubar[0usize];
-                    let c1: T = self.ubar[1usize];
-                    let c2: T = self.ubar[2usize];
-                    let c3: T = self.ubar[3usize];
-                    let c4: T = self.ubar[4usize];
-                    let c5: T = self.ubar[5usize];
-                    let c6: T = self.ubar[6usize];
-                    let c7: T = self.ubar[7usize];
+                    let c0: T = moves[0usize][0usize];
+                    let c1: T = moves[0usize][1usize];
+                    let c2: T = moves[0usize][2usize];
+                    let c3: T = moves[0usize][3usize];
+                    let c4: T = moves[1usize][0usize];
+                    let c5: T = moves[1usize][1usize];
+                    let c6: T = moves[1usize][2usize];
+                    let c7: T = moves[1usize][3usize];
                     let c9: T = self.sens[0usize][0usize];
                     let c10: T = self.sens[0usize][1usize];
                     let c11: T = self.sens[0usize][2usize];
@@ -6124,409 +6094,159 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
                     self.gsum[5usize] = c665;
                     self.gsum[6usize] = c680;
                     self.gsum[7usize] = c697;
-                    self.qp.a[0usize + k][0usize] = c295;
-                    self.qp.a[0usize + k][1usize] = c298;
-                    self.qp.a[0usize + k][2usize] = c301;
-                    self.qp.a[0usize + k][3usize] = c304;
-                    self.qp.a[0usize + k][4usize] = c307;
-                    self.qp.a[0usize + k][5usize] = c310;
-                    self.qp.a[0usize + k][6usize] = c313;
-                    self.qp.a[0usize + k][7usize] = c316;
+                    qp.a[0usize + k][0usize] = c295;
+                    qp.a[0usize + k][1usize] = c298;
+                    qp.a[0usize + k][2usize] = c301;
+                    qp.a[0usize + k][3usize] = c304;
+                    qp.a[0usize + k][4usize] = c307;
+                    qp.a[0usize + k][5usize] = c310;
+                    qp.a[0usize + k][6usize] = c313;
+                    qp.a[0usize + k][7usize] = c316;
                     self.offset[0usize + k] = c404;
-                    self.qp.a[20usize + k][0usize] = c295;
-                    self.qp.a[20usize + k][1usize] = c298;
-                    self.qp.a[20usize + k][2usize] = c301;
-                    self.qp.a[20usize + k][3usize] = c304;
-                    self.qp.a[20usize + k][4usize] = c307;
-                    self.qp.a[20usize + k][5usize] = c310;
-                    self.qp.a[20usize + k][6usize] = c313;
-                    self.qp.a[20usize + k][7usize] = c316;
+                    qp.a[20usize + k][0usize] = c295;
+                    qp.a[20usize + k][1usize] = c298;
+                    qp.a[20usize + k][2usize] = c301;
+                    qp.a[20usize + k][3usize] = c304;
+                    qp.a[20usize + k][4usize] = c307;
+                    qp.a[20usize + k][5usize] = c310;
+                    qp.a[20usize + k][6usize] = c313;
+                    qp.a[20usize + k][7usize] = c316;
                     self.offset[20usize + k] = c404;
-                    self.qp.a[40usize + k][0usize] = c319;
-                    self.qp.a[40usize + k][1usize] = c322;
-                    self.qp.a[40usize + k][2usize] = c325;
-                    self.qp.a[40usize + k][3usize] = c328;
-                    self.qp.a[40usize + k][4usize] = c331;
-                    self.qp.a[40usize + k][5usize] = c334;
-                    self.qp.a[40usize + k][6usize] = c337;
-                    self.qp.a[40usize + k][7usize] = c340;
+                    qp.a[40usize + k][0usize] = c319;
+                    qp.a[40usize + k][1usize] = c322;
+                    qp.a[40usize + k][2usize] = c325;
+                    qp.a[40usize + k][3usize] = c328;
+                    qp.a[40usize + k][4usize] = c331;
+                    qp.a[40usize + k][5usize] = c334;
+                    qp.a[40usize + k][6usize] = c337;
+                    qp.a[40usize + k][7usize] = c340;
                     self.offset[40usize + k] = c420;
-                    self.qp.a[60usize + k][0usize] = c319;
-                    self.qp.a[60usize + k][1usize] = c322;
-                    self.qp.a[60usize + k][2usize] = c325;
-                    self.qp.a[60usize + k][3usize] = c328;
-                    self.qp.a[60usize + k][4usize] = c331;
-                    self.qp.a[60usize + k][5usize] = c334;
-                    self.qp.a[60usize + k][6usize] = c337;
-                    self.qp.a[60usize + k][7usize] = c340;
+                    qp.a[60usize + k][0usize] = c319;
+                    qp.a[60usize + k][1usize] = c322;
+                    qp.a[60usize + k][2usize] = c325;
+                    qp.a[60usize + k][3usize] = c328;
+                    qp.a[60usize + k][4usize] = c331;
+                    qp.a[60usize + k][5usize] = c334;
+                    qp.a[60usize + k][6usize] = c337;
+                    qp.a[60usize + k][7usize] = c340;
                     self.offset[60usize + k] = c420;
                 }
             }
         }
         for a in 0..8usize {
             for b in 0..=a {
-                self.qp.h[a][b] = self.hsum[a][b];
-                self.qp.h[b][a] = self.hsum[a][b];
+                qp.h[a][b] = self.hsum[a][b];
+                qp.h[b][a] = self.hsum[a][b];
             }
         }
         for a in 0..8usize {
-            self.qp.g[a] = self.gsum[a];
+            qp.g[a] = self.gsum[a];
         }
-        for a in 0..8usize {
-            let mut s = <T as ::mpc_runtime::Real>::ZERO;
-            for b in 0..8usize {
-                s += self.qp.h[a][b] * self.ubar[b];
-            }
-            self.qp.g[a] -= s;
-        }
-        let mut lo = [-<T as ::mpc_runtime::Real>::INFINITY; 4usize];
-        let mut hi = [<T as ::mpc_runtime::Real>::INFINITY; 4usize];
-        lo[0usize] = ::mpc_runtime::Real::max(
-            lo[0usize],
+    }
+    fn bounds(
+        &self,
+        qp: &mut ::mpc_runtime::qp::QpProblem<T, 88usize, 82usize>,
+        reference: &AsrTrackerReference<T>,
+        params: &AsrTrackerParams<T>,
+    ) {
+        let p = params.scalars();
+        let uprev = reference.previous_input.to_array();
+        let lo: [T; 4usize] = [
             <T as ::mpc_runtime::Scalar>::constant(-3.0),
-        );
-        hi[0usize] = ::mpc_runtime::Real::min(
-            hi[0usize],
-            <T as ::mpc_runtime::Scalar>::constant(3.0),
-        );
-        lo[1usize] = ::mpc_runtime::Real::max(
-            lo[1usize],
             <T as ::mpc_runtime::Scalar>::constant(-3.0),
-        );
-        hi[1usize] = ::mpc_runtime::Real::min(
-            hi[1usize],
-            <T as ::mpc_runtime::Scalar>::constant(3.0),
-        );
-        lo[2usize] = ::mpc_runtime::Real::max(
-            lo[2usize],
             <T as ::mpc_runtime::Scalar>::constant(-3.0),
-        );
-        hi[2usize] = ::mpc_runtime::Real::min(
-            hi[2usize],
-            <T as ::mpc_runtime::Scalar>::constant(3.0),
-        );
-        lo[3usize] = ::mpc_runtime::Real::max(
-            lo[3usize],
             <T as ::mpc_runtime::Scalar>::constant(-3.0),
-        );
-        hi[3usize] = ::mpc_runtime::Real::min(
-            hi[3usize],
+        ];
+        let hi: [T; 4usize] = [
             <T as ::mpc_runtime::Scalar>::constant(3.0),
-        );
+            <T as ::mpc_runtime::Scalar>::constant(3.0),
+            <T as ::mpc_runtime::Scalar>::constant(3.0),
+            <T as ::mpc_runtime::Scalar>::constant(3.0),
+        ];
         for j in 0..2usize {
             for i in 0..4usize {
-                self.qp.lb[j * 4usize + i] = lo[i];
-                self.qp.ub[j * 4usize + i] = hi[i];
+                qp.lb[j * 4usize + i] = lo[i];
+                qp.ub[j * 4usize + i] = hi[i];
             }
         }
-        self.qp.lb[0usize] = ::mpc_runtime::Real::max(
-            self.qp.lb[0usize],
+        qp.lb[0usize] = ::mpc_runtime::Real::max(
+            qp.lb[0usize],
             uprev[0usize] + <T as ::mpc_runtime::Scalar>::constant(-0.5),
         );
         for j in 1..2usize {
-            self.qp.lba[80usize + (j - 1) * 2usize + 0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            qp.lba[80usize + (j - 1) * 2usize + 0usize] = <T as ::mpc_runtime::Scalar>::constant(
                 -0.5,
             );
         }
-        self.qp.ub[0usize] = ::mpc_runtime::Real::min(
-            self.qp.ub[0usize],
+        qp.ub[0usize] = ::mpc_runtime::Real::min(
+            qp.ub[0usize],
             uprev[0usize] + <T as ::mpc_runtime::Scalar>::constant(0.5),
         );
         for j in 1..2usize {
-            self.qp.uba[80usize + (j - 1) * 2usize + 0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            qp.uba[80usize + (j - 1) * 2usize + 0usize] = <T as ::mpc_runtime::Scalar>::constant(
                 0.5,
             );
         }
-        self.qp.lb[1usize] = ::mpc_runtime::Real::max(
-            self.qp.lb[1usize],
+        qp.lb[1usize] = ::mpc_runtime::Real::max(
+            qp.lb[1usize],
             uprev[1usize] + <T as ::mpc_runtime::Scalar>::constant(-0.5),
         );
         for j in 1..2usize {
-            self.qp.lba[80usize + (j - 1) * 2usize + 1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            qp.lba[80usize + (j - 1) * 2usize + 1usize] = <T as ::mpc_runtime::Scalar>::constant(
                 -0.5,
             );
         }
-        self.qp.ub[1usize] = ::mpc_runtime::Real::min(
-            self.qp.ub[1usize],
+        qp.ub[1usize] = ::mpc_runtime::Real::min(
+            qp.ub[1usize],
             uprev[1usize] + <T as ::mpc_runtime::Scalar>::constant(0.5),
         );
         for j in 1..2usize {
-            self.qp.uba[80usize + (j - 1) * 2usize + 1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            qp.uba[80usize + (j - 1) * 2usize + 1usize] = <T as ::mpc_runtime::Scalar>::constant(
                 0.5,
             );
         }
         for k in 0..20usize {
             let r = 0usize + k;
-            self.qp.lba[r] = -p[0usize] - self.offset[r];
+            qp.lba[r] = -p[0usize] - self.offset[r];
         }
         for k in 0..20usize {
             let r = 20usize + k;
-            self.qp.uba[r] = p[0usize] - self.offset[r];
+            qp.uba[r] = p[0usize] - self.offset[r];
         }
         for k in 0..20usize {
             let r = 40usize + k;
-            self.qp.lba[r] = <T as ::mpc_runtime::Scalar>::constant(-2.0)
-                - self.offset[r];
+            qp.lba[r] = <T as ::mpc_runtime::Scalar>::constant(-2.0) - self.offset[r];
         }
         for k in 0..20usize {
             let r = 60usize + k;
-            self.qp.uba[r] = <T as ::mpc_runtime::Scalar>::constant(2.0)
-                - self.offset[r];
+            qp.uba[r] = <T as ::mpc_runtime::Scalar>::constant(2.0) - self.offset[r];
         }
-        Ok(cost)
     }
-    /// The QP's point for the nominal moves: the moves and the smallest slacks that
-    /// hold the soft rows (the violations).
-    fn nominal_point(&self) -> [T; 88usize] {
-        let mut z = [<T as ::mpc_runtime::Real>::ZERO; 88usize];
-        z[..8usize].copy_from_slice(&self.ubar);
-        for r in 0..80usize {
-            let mut v = <T as ::mpc_runtime::Real>::ZERO;
-            for c in 0..8usize {
-                v += self.qp.a[r][c] * self.ubar[c];
-            }
-            let s = if ::mpc_runtime::Real::is_finite(self.qp.uba[r]) {
-                v - self.qp.uba[r]
-            } else {
-                self.qp.lba[r] - v
-            };
-            z[8usize + r] = ::mpc_runtime::Real::max(
-                s,
-                <T as ::mpc_runtime::Real>::ZERO,
-            );
-        }
-        z
-    }
-    /// The scaled KKT residual of the current linearisation's point (`nominal_point`)
-    /// with the multipliers `y_bounds`, `y_rows` (convention `Hz + g + y_b + A'y_r
-    /// = 0`): stationarity and complementarity over `max(1, |grad|)`, and the
-    /// violation of the increment rows. The QP models the objective exactly to first
-    /// order, so this is the problem's own KKT residual.
-    #[allow(clippy::all)]
-    fn kkt_residual(
-        &self,
-        z: &[T; 88usize],
-        y_bounds: &[T; 88usize],
-        y_rows: &[T; 82usize],
-    ) -> T {
-        let hz = self.qp.hessian_times(z);
-        let grad: [T; 88usize] = ::core::array::from_fn(|i| hz[i] + self.qp.g[i]);
-        self.kkt_residual_with(&grad, z, y_bounds, y_rows)
-    }
-    /// [`Self::kkt_residual`] with the objective's gradient `grad` at `z` given.
-    #[allow(clippy::all)]
-    fn kkt_residual_with(
-        &self,
-        grad: &[T; 88usize],
-        z: &[T; 88usize],
-        y_bounds: &[T; 88usize],
-        y_rows: &[T; 82usize],
-    ) -> T {
-        let mut grad_norm = <T as ::mpc_runtime::Real>::ONE;
-        let mut stat = <T as ::mpc_runtime::Real>::ZERO;
-        let mut compl = <T as ::mpc_runtime::Real>::ZERO;
-        let mut primal = <T as ::mpc_runtime::Real>::ZERO;
-        let mut residual: [T; 88usize] = ::core::array::from_fn(|i| {
-            grad[i] + y_bounds[i]
-        });
-        self.qp.add_rows_transpose_times(y_rows, &mut residual);
-        for i in 0..88usize {
-            let gi = grad[i];
-            grad_norm = ::mpc_runtime::Real::max(
-                grad_norm,
-                ::mpc_runtime::Real::abs(gi),
-            );
-            stat = ::mpc_runtime::Real::max(stat, ::mpc_runtime::Real::abs(residual[i]));
-            let (lb, ub, y) = (self.qp.lb[i], self.qp.ub[i], y_bounds[i]);
-            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(ub)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    y
-                        * ::mpc_runtime::Real::max(
-                            ub - z[i],
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lb)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    -y
-                        * ::mpc_runtime::Real::max(
-                            z[i] - lb,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            primal = ::mpc_runtime::Real::max(
-                primal,
-                ::mpc_runtime::Real::max(lb - z[i], z[i] - ub),
-            );
-        }
-        let values = self.qp.rows_times(z);
-        for r in 0..82usize {
-            let (lo, hi, y, v) = (self.qp.lba[r], self.qp.uba[r], y_rows[r], values[r]);
-            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(hi)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    y
-                        * ::mpc_runtime::Real::max(
-                            hi - v,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lo)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    -y
-                        * ::mpc_runtime::Real::max(
-                            v - lo,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-        }
-        for r in 80usize..82usize {
-            let (lo, hi, v) = (self.qp.lba[r], self.qp.uba[r], values[r]);
-            primal = ::mpc_runtime::Real::max(
-                primal,
-                ::mpc_runtime::Real::max(lo - v, v - hi),
-            );
-        }
-        ::mpc_runtime::Real::max(
-            ::mpc_runtime::Real::max(stat, compl) / grad_norm,
-            primal,
-        )
-    }
-    /// The objective of `moves` from `state`: the cost of the declared problem with
-    /// the model simulated, the soft bounds' slacks at their smallest (the
-    /// violations), and the penalties summed over their arrays' entries.
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    pub fn objective(
-        state: &AsrTrackerState<T>,
-        moves: &[[T; 4usize]; 2usize],
-        reference: &AsrTrackerReference<T>,
-        params: &AsrTrackerParams<T>,
-    ) -> T {
-        Self::predict(state, moves, reference, params).0
-    }
-    /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
-    /// that `objective` alone stores none).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    #[inline(always)]
-    fn predict(
-        state: &AsrTrackerState<T>,
-        moves: &[[T; 4usize]; 2usize],
-        reference: &AsrTrackerReference<T>,
-        params: &AsrTrackerParams<T>,
-    ) -> (T, [[T; 5usize]; 20usize]) {
+    fn increment_limits(params: &AsrTrackerParams<T>) -> [(T, T); 4usize] {
         let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut x = state.to_array();
-        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 20usize];
-        for k in 0..20usize {
-            x = AsrTracker::step(&x, &moves[k.min(1usize)], &p);
-            states[k] = x;
-            let obs = AsrTracker::observed(&x, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
-            let e = obs[2usize] - reference.track[k][2usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
-            let v = -p[0usize] - obs[3usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
-            }
-            let v = obs[3usize] - p[0usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
-            }
-            let v = <T as ::mpc_runtime::Scalar>::constant(-2.0) - obs[4usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
-            }
-            let v = obs[4usize] - <T as ::mpc_runtime::Scalar>::constant(2.0);
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
-            }
-            if k + 1 == 20usize {}
-        }
-        for j in 0..2usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
-        }
-        for j in 0..2usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
-        }
-        for j in 0..2usize {
-            let e = moves[j][2usize] - uref[2usize];
-            let d = moves[j][2usize]
-                - if j == 0 { uprev[2usize] } else { moves[j - 1][2usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
-        }
-        for j in 0..2usize {
-            let e = moves[j][3usize] - uref[3usize];
-            let d = moves[j][3usize]
-                - if j == 0 { uprev[3usize] } else { moves[j - 1][3usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
-        }
-        (cost, states)
+        let (lo, hi): ([T; 4usize], [T; 4usize]) = (
+            [
+                <T as ::mpc_runtime::Scalar>::constant(-0.5),
+                <T as ::mpc_runtime::Scalar>::constant(-0.5),
+                -<T as ::mpc_runtime::Real>::INFINITY,
+                -<T as ::mpc_runtime::Real>::INFINITY,
+            ],
+            [
+                <T as ::mpc_runtime::Scalar>::constant(0.5),
+                <T as ::mpc_runtime::Scalar>::constant(0.5),
+                <T as ::mpc_runtime::Real>::INFINITY,
+                <T as ::mpc_runtime::Real>::INFINITY,
+            ],
+        );
+        ::core::array::from_fn(|i| (lo[i], hi[i]))
     }
-    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
-    /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack), by the adjoint: one pass simulating `moves` with
-    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
-    /// gradient back. Overwrites the controller's linearisation (not its moves).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    pub fn objective_gradient(
-        &mut self,
-        state: &AsrTrackerState<T>,
-        moves: &[[T; 4usize]; 2usize],
-        reference: &AsrTrackerReference<T>,
-        params: &AsrTrackerParams<T>,
-    ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
-        Self::check(state, reference, params)?;
-        self.value_and_gradient(state, moves, reference, params).map(|(_, g)| g)
-    }
-    /// [`Self::objective`] and [`Self::objective_gradient`] in one pass (the
-    /// arguments checked by the caller).
-    #[allow(clippy::all, unused_variables, unused_mut)]
     fn value_and_gradient(
         &mut self,
-        state: &AsrTrackerState<T>,
         moves: &[[T; 4usize]; 2usize],
+        state: &AsrTrackerState<T>,
         reference: &AsrTrackerReference<T>,
         params: &AsrTrackerParams<T>,
-    ) -> Result<(T, [T; 8usize]), ::mpc_runtime::mpc::SolveError> {
+    ) -> Result<(T, [[T; 4usize]; 2usize]), ::mpc_runtime::mpc::SolveError> {
         let finite = |v: &[T]| {
             v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
         };
@@ -6574,7 +6294,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
                     += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
                         + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
             }
-            if k + 1 == 20usize {}
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
             self.obs[k] = obs;
@@ -6626,7 +6345,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
                         * (<T as ::mpc_runtime::Scalar>::constant(1000.0)
                             + <T as ::mpc_runtime::Scalar>::constant(20.0) * v);
             }
-            if k + 1 == 20usize {}
             let c: [[T; 5usize]; 5usize] = [
                 [
                     <T as ::mpc_runtime::Scalar>::constant(1.0),
@@ -6839,203 +6557,227 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
-        Ok((cost, grad))
+        Ok((
+            cost,
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 4usize + i])),
+        ))
+    }
+    #[inline(always)]
+    fn predict(
+        moves: &[[T; 4usize]; 2usize],
+        state: &AsrTrackerState<T>,
+        reference: &AsrTrackerReference<T>,
+        params: &AsrTrackerParams<T>,
+    ) -> (T, [[T; 5usize]; 20usize]) {
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut x = state.to_array();
+        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 20usize];
+        for k in 0..20usize {
+            x = AsrTracker::step(&x, &moves[k.min(1usize)], &p);
+            states[k] = x;
+            let obs = AsrTracker::observed(&x, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
+            let e = obs[1usize] - reference.track[k][1usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
+            let e = obs[2usize] - reference.track[k][2usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            let v = -p[0usize] - obs[3usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+            }
+            let v = obs[3usize] - p[0usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+            }
+            let v = <T as ::mpc_runtime::Scalar>::constant(-2.0) - obs[4usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+            }
+            let v = obs[4usize] - <T as ::mpc_runtime::Scalar>::constant(2.0);
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+            }
+        }
+        for j in 0..2usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+        }
+        for j in 0..2usize {
+            let e = moves[j][1usize] - uref[1usize];
+            let d = moves[j][1usize]
+                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+        }
+        for j in 0..2usize {
+            let e = moves[j][2usize] - uref[2usize];
+            let d = moves[j][2usize]
+                - if j == 0 { uprev[2usize] } else { moves[j - 1][2usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+        }
+        for j in 0..2usize {
+            let e = moves[j][3usize] - uref[3usize];
+            let d = moves[j][3usize]
+                - if j == 0 { uprev[3usize] } else { moves[j - 1][3usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+        }
+        (cost, states)
+    }
+    fn states(&self) -> [[T; 5usize]; 20usize] {
+        ::core::array::from_fn(|k| self.xbar[k + 1])
+    }
+}
+impl AsrTracker {
+    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+    /// derivatives, condensing), counted in the macro (a penalty over an array for
+    /// one entry).
+    pub const GENERATED_OPERATIONS: usize = 59772usize;
+    /// Arithmetic operations of one adjoint gradient with the objective (the
+    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+    pub const GRADIENT_OPERATIONS: usize = 52044usize;
+    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+    pub const OBJECTIVE_OPERATIONS: usize = 11688usize;
+    /// Whether the condensing code is unrolled over the stages (else a loop).
+    pub const UNROLLED: bool = false;
+}
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for AsrTracker<T> {
+    fn default() -> Self {
+        Self {
+            solver: ::mpc_runtime::__private::Solver::new(AsrTrackerKernels::default()),
+        }
+    }
+}
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
+    /// Forgets the previous solution: the next solve starts cold, from zero moves.
+    pub fn reset(&mut self) {
+        self.solver.reset();
+    }
+    /// The moves of the last successful solve.
+    pub fn moves(&self) -> [AsrTrackerInput<T>; 2usize] {
+        self.solver.moves().map(AsrTrackerInput::from_array)
+    }
+    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+    pub fn start_moves(&self) -> [AsrTrackerInput<T>; 2usize] {
+        self.solver.start_moves().map(AsrTrackerInput::from_array)
+    }
+    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+    pub fn set_moves(&mut self, moves: &[AsrTrackerInput<T>; 2usize]) {
+        self.solver.set_start(moves.map(|m| m.to_array()));
+    }
+    /// The QP of the last linearisation (the tests compare it with the witness's); after
+    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 88usize, 82usize> {
+        self.solver.qp()
+    }
+    /// The QP a solve would build at `moves`: the model linearised and condensed along
+    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+    /// at the iterate before its answer when it stopped on the gradient alone).
+    /// Changes the linearisation, not the moves or the warm start.
+    pub fn qp_at(
+        &mut self,
+        state: &AsrTrackerState<T>,
+        moves: &[[T; 4usize]; 2usize],
+        reference: &AsrTrackerReference<T>,
+        params: &AsrTrackerParams<T>,
+    ) -> Result<
+        &::mpc_runtime::qp::QpProblem<T, 88usize, 82usize>,
+        ::mpc_runtime::mpc::SolveError,
+    > {
+        self.solver.qp_at(moves, state, reference, params)
+    }
+    /// The objective of `moves` from `state`: the cost of the declared problem with
+    /// the model simulated, the soft bounds' slacks at their smallest (the
+    /// violations), and the penalties summed over their arrays' entries.
+    pub fn objective(
+        state: &AsrTrackerState<T>,
+        moves: &[[T; 4usize]; 2usize],
+        reference: &AsrTrackerReference<T>,
+        params: &AsrTrackerParams<T>,
+    ) -> T {
+        <AsrTrackerKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            4usize,
+            2usize,
+            88usize,
+            82usize,
+        >>::predict(moves, state, reference, params)
+            .0
+    }
+    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+    /// where the objective is differentiable (a soft bound exactly at its limit takes
+    /// the side without its slack), by the adjoint: one pass simulating `moves` with
+    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+    /// gradient back. Overwrites the controller's linearisation (not its moves).
+    pub fn objective_gradient(
+        &mut self,
+        state: &AsrTrackerState<T>,
+        moves: &[[T; 4usize]; 2usize],
+        reference: &AsrTrackerReference<T>,
+        params: &AsrTrackerParams<T>,
+    ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
+        <AsrTrackerKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            4usize,
+            2usize,
+            88usize,
+            82usize,
+        >>::check(state, reference, params)?;
+        let (_, grad) = <AsrTrackerKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            4usize,
+            2usize,
+            88usize,
+            82usize,
+        >>::value_and_gradient(
+            &mut self.solver.kernels,
+            moves,
+            state,
+            reference,
+            params,
+        )?;
+        Ok(::core::array::from_fn(|c| grad[c / 4usize][c % 4usize]))
     }
     ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    #[allow(clippy::all, unused_variables, unused_mut)]
     pub fn solve(
         &mut self,
         state: &AsrTrackerState<T>,
         reference: &AsrTrackerReference<T>,
         params: &AsrTrackerParams<T>,
     ) -> Result<AsrTrackerStep<T>, ::mpc_runtime::mpc::SolveError> {
-        use ::mpc_runtime::mpc::SolveError;
-        Self::check(state, reference, params)?;
-        let warm = self.solver.warm_start();
-        self.ubar.copy_from_slice(self.start.as_flattened());
-        let mut merit = self.linearize_at(state, reference, params)?;
-        let mut operations = AsrTracker::GENERATED_OPERATIONS;
-        let to_moves = |u: &[T; 8usize]| -> [[T; 4usize]; 2usize] {
-            ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * 4usize + i]))
-        };
-        let mut iterations = 0;
-        let mut qp_iterations = 0;
-        let mut qp_operations = 0;
-        let mut step_length = <T as ::mpc_runtime::Real>::ONE;
-        let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
-        let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
-        let mut converged = false;
-        loop {
-            if false && iterations > 0 {
-                let z0 = self.nominal_point();
-                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                if kkt <= <T as ::mpc_runtime::Scalar>::constant(0.0) {
-                    converged = true;
-                    break;
-                }
-            }
-            if iterations == 1usize {
-                break;
-            }
-            let solution = *self
-                .solver
-                .solve(&self.qp, ::mpc_runtime::qp::Start::Previous);
-            qp_operations += self.solver.operations();
-            qp_iterations += solution.iterations;
-            if let Some(e) = SolveError::from_qp(solution.status) {
-                if iterations == 0 {
-                    return Err(e);
-                }
-                break;
-            }
-            let qp_converged = solution.status == ::mpc_runtime::qp::QpStatus::Solved;
-            max_row_violation = solution.max_row_violation;
-            self.z = solution.z;
-            self.y_bounds = solution.y_bounds;
-            self.y_rows = solution.y_rows;
-            let qp_objective = solution.objective;
-            iterations += 1;
-            if !false {
-                let z0 = self.nominal_point();
-                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                for c in 0..8usize {
-                    self.ubar[c] = self.z[c];
-                }
-                converged = qp_converged;
-                break;
-            }
-            let z0 = self.nominal_point();
-            let predicted = self.qp.objective(&z0) - qp_objective;
-            let small = T::from_f64(1e-12)
-                * (<T as ::mpc_runtime::Real>::ONE + ::mpc_runtime::Real::abs(merit));
-            let start = self.ubar;
-            let enough = |trial_merit: T, alpha: T| {
-                trial_merit <= merit - T::from_f64(1e-4) * alpha * predicted
-                    || predicted <= small
-            };
-            let mut alpha = <T as ::mpc_runtime::Real>::ONE;
-            let mut trial: [T; 8usize] = ::core::array::from_fn(|c| self.z[c]);
-            self.ubar = trial;
-            let full = self.linearize_at(state, reference, params);
-            operations += AsrTracker::GENERATED_OPERATIONS;
-            let mut trial_merit = full.unwrap_or(<T as ::mpc_runtime::Real>::INFINITY);
-            let mut linearised = full.is_ok();
-            if !enough(trial_merit, alpha) {
-                linearised = false;
-                for _ in 1..30 {
-                    alpha = alpha * T::from_f64(0.5);
-                    for c in 0..8usize {
-                        trial[c] = start[c] + alpha * (self.z[c] - start[c]);
-                    }
-                    trial_merit = Self::objective(
-                        state,
-                        &to_moves(&trial),
-                        reference,
-                        params,
-                    );
-                    operations += AsrTracker::OBJECTIVE_OPERATIONS;
-                    if enough(trial_merit, alpha) {
-                        break;
-                    }
-                }
-            }
-            step_length = alpha;
-            self.ubar = trial;
-            merit = trial_merit;
-            if !linearised {
-                operations += AsrTracker::GENERATED_OPERATIONS;
-                if self.linearize_at(state, reference, params).is_err() {
-                    self.solver.restore_warm_start(&warm);
-                    return Err(SolveError::ModelNonFinite);
-                }
-            }
-        }
-        let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
-        {
-            let p = params.scalars();
-            for j in 0..2usize {
-                for i in 0..4usize {
-                    let v = j * 4usize + i;
-                    let (mut lo, mut hi) = (self.qp.lb[v], self.qp.ub[v]);
-                    if j > 0 && i == 0usize {
-                        lo = ::mpc_runtime::Real::max(
-                            lo,
-                            self.moves[j - 1][i]
-                                + <T as ::mpc_runtime::Scalar>::constant(-0.5),
-                        );
-                        hi = ::mpc_runtime::Real::min(
-                            hi,
-                            self.moves[j - 1][i]
-                                + <T as ::mpc_runtime::Scalar>::constant(0.5),
-                        );
-                    }
-                    if j > 0 && i == 1usize {
-                        lo = ::mpc_runtime::Real::max(
-                            lo,
-                            self.moves[j - 1][i]
-                                + <T as ::mpc_runtime::Scalar>::constant(-0.5),
-                        );
-                        hi = ::mpc_runtime::Real::min(
-                            hi,
-                            self.moves[j - 1][i]
-                                + <T as ::mpc_runtime::Scalar>::constant(0.5),
-                        );
-                    }
-                    self.moves[j][i] = ::mpc_runtime::Real::min(
-                        ::mpc_runtime::Real::max(self.ubar[v], lo),
-                        hi,
-                    );
-                    bound_projection = ::mpc_runtime::Real::max(
-                        bound_projection,
-                        ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
-                    );
-                }
-            }
-        }
-        let projected = bound_projection != <T as ::mpc_runtime::Real>::ZERO || !false;
-        let mut states: [AsrTrackerState<T>; 20usize] = ::core::array::from_fn(|k| AsrTrackerState::from_array(
-            self.xbar[k + 1],
-        ));
-        let mut objective = merit;
-        if projected {
-            operations += AsrTracker::OBJECTIVE_OPERATIONS;
-            let (value, predicted) = Self::predict(
-                state,
-                &self.moves,
-                reference,
-                params,
-            );
-            objective = value;
-            states = predicted.map(AsrTrackerState::from_array);
-        }
-        let slacks: [T; 80usize] = if false {
-            let z0 = self.nominal_point();
-            ::core::array::from_fn(|s| z0[8usize + s])
-        } else {
-            ::core::array::from_fn(|s| self.z[8usize + s])
-        };
-        self.start = self.moves;
-        ::mpc_runtime::mpc::WarmStart::Shift.apply(&mut self.start);
-        let status = if converged {
-            ::mpc_runtime::mpc::Status::Converged
-        } else {
-            ::mpc_runtime::mpc::Status::MaxIterations
-        };
-        Ok(AsrTrackerStep {
-            input: AsrTrackerInput::from_array(self.moves[0]),
-            moves: self.moves.map(AsrTrackerInput::from_array),
-            states,
-            slacks,
-            objective,
-            iterations,
-            qp_iterations,
-            kkt_residual: kkt,
-            step_length,
-            status,
-            max_row_violation,
-            bound_projection,
-            operations: operations + qp_operations,
-        })
+        self.solver
+            .solve_once(::mpc_runtime::mpc::WarmStart::Shift, state, reference, params)
+            .map(::mpc_runtime::__private::step)
     }
 }
 #[allow(clippy::identity_op)]
@@ -7112,9 +6854,12 @@ for AsrTracker<T> {
         if moves.len() != 8usize {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
-        self.start = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
-            moves[j * 4usize + i]
-        }));
+        self.solver
+            .set_start(
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    moves[j * 4usize + i]
+                })),
+            );
         Ok(())
     }
     fn reset(&mut self) {
@@ -7127,19 +6872,16 @@ for AsrTracker<T> {
 ///The controller's workspace: its QP (88 variables, 82 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`AsrTrackerUnrolled::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct AsrTrackerUnrolled<T = f64> {
-    qp: ::mpc_runtime::qp::QpProblem<T, 88usize, 82usize>,
-    solver: ::mpc_runtime::qp::SoftQpSolver<T, 88usize, 8usize, 82usize>,
-    moves: [[T; 4usize]; 2usize],
-    start: [[T; 4usize]; 2usize],
-    ubar: [T; 8usize],
-    xbar: [[T; 5usize]; 21usize],
-    jac: [[T; 29usize]; 20usize],
-    obs: [[T; 5usize]; 20usize],
-    obs_jac: [[T; 0usize]; 20usize],
-    offset: [T; 80usize],
-    z: [T; 88usize],
-    y_bounds: [T; 88usize],
-    y_rows: [T; 82usize],
+    solver: ::mpc_runtime::__private::Solver<
+        T,
+        AsrTrackerUnrolledKernels<T>,
+        ::mpc_runtime::qp::SoftQpSolver<T, 88usize, 8usize, 82usize>,
+        4usize,
+        2usize,
+        8usize,
+        88usize,
+        82usize,
+    >,
 }
 ///The states of [`AsrTrackerUnrolled`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -7172,6 +6914,14 @@ impl<S: Copy> AsrTrackerUnrolledState<S> {
         }
     }
 }
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 5usize> for AsrTrackerUnrolledState<S> {
+    fn to_array(&self) -> [S; 5usize] {
+        AsrTrackerUnrolledState::to_array(self)
+    }
+    fn from_array(values: [S; 5usize]) -> Self {
+        AsrTrackerUnrolledState::from_array(values)
+    }
+}
 ///The inputs of [`AsrTrackerUnrolled`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct AsrTrackerUnrolledInput<S = f64> {
@@ -7200,6 +6950,14 @@ impl<S: Copy> AsrTrackerUnrolledInput<S> {
         }
     }
 }
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 4usize> for AsrTrackerUnrolledInput<S> {
+    fn to_array(&self) -> [S; 4usize] {
+        AsrTrackerUnrolledInput::to_array(self)
+    }
+    fn from_array(values: [S; 4usize]) -> Self {
+        AsrTrackerUnrolledInput::from_array(values)
+    }
+}
 ///One entry of [`AsrTrackerUnrolled`]'s run-time array `obstacles`.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct AsrTrackerUnrolledObstaclesEntry<S = f64> {
@@ -7223,6 +6981,15 @@ impl<S: Copy> AsrTrackerUnrolledObstaclesEntry<S> {
             y: values[1usize],
             radius: values[2usize],
         }
+    }
+}
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize>
+for AsrTrackerUnrolledObstaclesEntry<S> {
+    fn to_array(&self) -> [S; 3usize] {
+        AsrTrackerUnrolledObstaclesEntry::to_array(self)
+    }
+    fn from_array(values: [S; 3usize]) -> Self {
+        AsrTrackerUnrolledObstaclesEntry::from_array(values)
     }
 }
 ///The run-time parameters of [`AsrTrackerUnrolled`], given at each solve.
@@ -11321,169 +11088,95 @@ impl<T> ::mpc_runtime::mpc::Model for AsrTrackerUnrolled<T> {
         panic!("{} has no penalty {j}", "AsrTrackerUnrolled")
     }
 }
-impl AsrTrackerUnrolled {
-    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-    pub fn new() -> Self {
-        Self::default()
-    }
-    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing), counted in the macro (a penalty over an array for
-    /// one entry).
-    pub const GENERATED_OPERATIONS: usize = 58108usize;
-    /// Arithmetic operations of one adjoint gradient with the objective (the
-    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
-    pub const GRADIENT_OPERATIONS: usize = 52044usize;
-    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
-    pub const OBJECTIVE_OPERATIONS: usize = 11688usize;
-    /// Whether the condensing code is unrolled over the stages (else a loop).
-    pub const UNROLLED: bool = true;
+///The kernels of [`AsrTrackerUnrolled`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct AsrTrackerUnrolledKernels<T> {
+    xbar: [[T; 5usize]; 21usize],
+    jac: [[T; 29usize]; 20usize],
+    obs: [[T; 5usize]; 20usize],
+    obs_jac: [[T; 0usize]; 20usize],
+    offset: [T; 80usize],
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for AsrTrackerUnrolled<T> {
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+for AsrTrackerUnrolledKernels<T> {
     fn default() -> Self {
-        let mut c = Self {
-            qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
-            solver: ::core::default::Default::default(),
-            moves: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize],
-            start: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize],
-            ubar: [<T as ::mpc_runtime::Real>::ZERO; 8usize],
+        Self {
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 21usize],
             jac: [[<T as ::mpc_runtime::Real>::ZERO; 29usize]; 20usize],
             obs: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 20usize],
             obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
             offset: [<T as ::mpc_runtime::Real>::ZERO; 80usize],
-            z: [<T as ::mpc_runtime::Real>::ZERO; 88usize],
-            y_bounds: [<T as ::mpc_runtime::Real>::ZERO; 88usize],
-            y_rows: [<T as ::mpc_runtime::Real>::ZERO; 82usize],
-        };
-        c.init();
-        c
+        }
     }
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
-    #[allow(clippy::all)]
-    fn init(&mut self) {
-        self.qp.a[0usize + 0usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.a[0usize + 0usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.a[0usize + 0usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.a[0usize + 0usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.a[20usize + 0usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0,
-        );
-        self.qp.a[20usize + 0usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0,
-        );
-        self.qp.a[20usize + 0usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0,
-        );
-        self.qp.a[20usize + 0usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0,
-        );
-        self.qp.a[40usize + 0usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0,
-        );
-        self.qp.a[40usize + 0usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0,
-        );
-        self.qp.a[40usize + 0usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0,
-        );
-        self.qp.a[40usize + 0usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0,
-        );
-        self.qp.a[60usize + 0usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0,
-        );
-        self.qp.a[60usize + 0usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0,
-        );
-        self.qp.a[60usize + 0usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0,
-        );
-        self.qp.a[60usize + 0usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0,
-        );
+#[allow(clippy::all, unused_variables, unused_mut)]
+impl<
+    T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+> ::mpc_runtime::__private::Kernels<T, 4usize, 2usize, 88usize, 82usize>
+for AsrTrackerUnrolledKernels<T> {
+    type State = AsrTrackerUnrolledState<T>;
+    type Reference = AsrTrackerUnrolledReference<T>;
+    type Params = AsrTrackerUnrolledParams<T>;
+    type States = [[T; 5usize]; 20usize];
+    const LINEARIZATION_OPERATIONS: usize = AsrTrackerUnrolled::GENERATED_OPERATIONS;
+    const GRADIENT_OPERATIONS: usize = AsrTrackerUnrolled::GRADIENT_OPERATIONS;
+    const OBJECTIVE_OPERATIONS: usize = AsrTrackerUnrolled::OBJECTIVE_OPERATIONS;
+    fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 88usize, 82usize>) {
+        qp.a[0usize + 0usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[0usize + 0usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[0usize + 0usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[0usize + 0usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[20usize + 0usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[20usize + 0usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[20usize + 0usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[20usize + 0usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[40usize + 0usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[40usize + 0usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[40usize + 0usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[40usize + 0usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[60usize + 0usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[60usize + 0usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[60usize + 0usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[60usize + 0usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
         for k in 0..20usize {
             let (v, r) = (8usize + 0usize + k, 0usize + k);
-            self.qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
-            self.qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(1000.0);
-            self.qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            self.qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
+            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
+            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(1000.0);
+            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
         }
         for k in 0..20usize {
             let (v, r) = (8usize + 20usize + k, 20usize + k);
-            self.qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
-            self.qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(1000.0);
-            self.qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            self.qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(-1.0);
+            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
+            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(1000.0);
+            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(-1.0);
         }
         for k in 0..20usize {
             let (v, r) = (8usize + 40usize + k, 40usize + k);
-            self.qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
-            self.qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(1000.0);
-            self.qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            self.qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
+            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
+            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(1000.0);
+            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
         }
         for k in 0..20usize {
             let (v, r) = (8usize + 60usize + k, 60usize + k);
-            self.qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
-            self.qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(1000.0);
-            self.qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            self.qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(-1.0);
+            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
+            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(1000.0);
+            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(-1.0);
         }
         for j in 1..2usize {
             let r = 80usize + (j - 1) * 2usize + 0usize;
-            self.qp.a[r][j * 4usize + 0usize] = <T as ::mpc_runtime::Real>::ONE;
-            self.qp.a[r][(j - 1) * 4usize + 0usize] = -<T as ::mpc_runtime::Real>::ONE;
+            qp.a[r][j * 4usize + 0usize] = <T as ::mpc_runtime::Real>::ONE;
+            qp.a[r][(j - 1) * 4usize + 0usize] = -<T as ::mpc_runtime::Real>::ONE;
         }
         for j in 1..2usize {
             let r = 80usize + (j - 1) * 2usize + 1usize;
-            self.qp.a[r][j * 4usize + 1usize] = <T as ::mpc_runtime::Real>::ONE;
-            self.qp.a[r][(j - 1) * 4usize + 1usize] = -<T as ::mpc_runtime::Real>::ONE;
+            qp.a[r][j * 4usize + 1usize] = <T as ::mpc_runtime::Real>::ONE;
+            qp.a[r][(j - 1) * 4usize + 1usize] = -<T as ::mpc_runtime::Real>::ONE;
         }
     }
-    /// Forgets the previous solution: the next solve starts cold, from zero moves.
-    pub fn reset(&mut self) {
-        self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize];
-        self.start = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize];
-        self.solver.reset();
-    }
-    ///The moves of the last successful solve.
-    pub fn moves(&self) -> [AsrTrackerUnrolledInput<T>; 2usize] {
-        self.moves.map(AsrTrackerUnrolledInput::from_array)
-    }
-    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
-    pub fn start_moves(&self) -> [AsrTrackerUnrolledInput<T>; 2usize] {
-        self.start.map(AsrTrackerUnrolledInput::from_array)
-    }
-    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
-    pub fn set_moves(&mut self, moves: &[AsrTrackerUnrolledInput<T>; 2usize]) {
-        self.start = moves.map(|m| m.to_array());
-    }
-    /// The QP of the last linearisation (the tests compare it with the witness's); after
-    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
-    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 88usize, 82usize> {
-        &self.qp
-    }
-    /// The QP a solve would build at `moves`: the model linearised and condensed along
-    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
-    /// at the iterate before its answer when it stopped on the gradient alone).
-    /// Changes the linearisation, not the moves or the warm start.
-    pub fn qp_at(
-        &mut self,
-        state: &AsrTrackerUnrolledState<T>,
-        moves: &[[T; 4usize]; 2usize],
-        reference: &AsrTrackerUnrolledReference<T>,
-        params: &AsrTrackerUnrolledParams<T>,
-    ) -> Result<
-        &::mpc_runtime::qp::QpProblem<T, 88usize, 82usize>,
-        ::mpc_runtime::mpc::SolveError,
-    > {
-        Self::check(state, reference, params)?;
-        self.ubar.copy_from_slice(moves.as_flattened());
-        self.linearize_at(state, reference, params)?;
-        Ok(&self.qp)
-    }
-    /// `Err` for a non-finite argument.
     fn check(
         state: &AsrTrackerUnrolledState<T>,
         reference: &AsrTrackerUnrolledReference<T>,
@@ -11507,14 +11200,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
         }
         Ok(())
     }
-    /// Simulates and linearises the model along the nominal moves `self.ubar`,
-    /// evaluates the penalties, condenses, and sets the QP's bounds; returns the
-    /// objective of the nominal moves, [`Self::objective`]'s sums in its order, from
-    /// the values the linearisation computes anyway (the SQP's line search needs no
-    /// other pass at a point it linearises).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    fn linearize_at(
+    fn linearize(
         &mut self,
+        moves: &[[T; 4usize]; 2usize],
         state: &AsrTrackerUnrolledState<T>,
         reference: &AsrTrackerUnrolledReference<T>,
         params: &AsrTrackerUnrolledParams<T>,
@@ -11529,8 +11217,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
         let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..20usize {
-            let m = k.min(1usize);
-            let u: [T; 4usize] = ::core::array::from_fn(|i| self.ubar[m * 4usize + i]);
+            let u = moves[k.min(1usize)];
             let (next, jac) = AsrTrackerUnrolled::linearize(&self.xbar[k], &u, &p);
             finite_model = finite_model & finite(&jac);
             self.jac[k] = jac;
@@ -11567,14 +11254,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
                     += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
                         + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
             }
-            if k + 1 == 20usize {}
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             self.xbar[k + 1] = next;
         }
-        let moves: [[T; 4usize]; 2usize] = ::core::array::from_fn(|j| ::core::array::from_fn(|
-            i|
-        self.ubar[j * 4usize + i]));
         for j in 0..2usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
@@ -11610,15 +11293,25 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
         if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
+        Ok(cost)
+    }
+    fn condense(
+        &mut self,
+        qp: &mut ::mpc_runtime::qp::QpProblem<T, 88usize, 82usize>,
+        moves: &[[T; 4usize]; 2usize],
+        reference: &AsrTrackerUnrolledReference<T>,
+    ) {
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
         {
-            let c0: T = self.ubar[0usize];
-            let c1: T = self.ubar[1usize];
-            let c2: T = self.ubar[2usize];
-            let c3: T = self.ubar[3usize];
-            let c4: T = self.ubar[4usize];
-            let c5: T = self.ubar[5usize];
-            let c6: T = self.ubar[6usize];
-            let c7: T = self.ubar[7usize];
+            let c0: T = moves[0usize][0usize];
+            let c1: T = moves[0usize][1usize];
+            let c2: T = moves[0usize][2usize];
+            let c3: T = moves[0usize][3usize];
+            let c4: T = moves[1usize][0usize];
+            let c5: T = moves[1usize][1usize];
+            let c6: T = moves[1usize][2usize];
+            let c7: T = moves[1usize][3usize];
             let c8: T = uref[0usize];
             let c9: T = uref[1usize];
             let c10: T = uref[2usize];
@@ -21366,1138 +21059,888 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
             let c10697: T = c10600 + c10696;
             let c10698: T = c10304 * c10681;
             let c10699: T = c10602 + c10698;
-            self.qp.h[0usize][0usize] = c10608;
-            self.qp.h[1usize][0usize] = c10613;
-            self.qp.h[0usize][1usize] = c10613;
-            self.qp.h[1usize][1usize] = c10615;
-            self.qp.h[2usize][0usize] = c10620;
-            self.qp.h[0usize][2usize] = c10620;
-            self.qp.h[2usize][1usize] = c10622;
-            self.qp.h[1usize][2usize] = c10622;
-            self.qp.h[2usize][2usize] = c10624;
-            self.qp.h[3usize][0usize] = c10629;
-            self.qp.h[0usize][3usize] = c10629;
-            self.qp.h[3usize][1usize] = c10631;
-            self.qp.h[1usize][3usize] = c10631;
-            self.qp.h[3usize][2usize] = c10633;
-            self.qp.h[2usize][3usize] = c10633;
-            self.qp.h[3usize][3usize] = c10635;
-            self.qp.h[4usize][0usize] = c10640;
-            self.qp.h[0usize][4usize] = c10640;
-            self.qp.h[4usize][1usize] = c10642;
-            self.qp.h[1usize][4usize] = c10642;
-            self.qp.h[4usize][2usize] = c10644;
-            self.qp.h[2usize][4usize] = c10644;
-            self.qp.h[4usize][3usize] = c10646;
-            self.qp.h[3usize][4usize] = c10646;
-            self.qp.h[4usize][4usize] = c10648;
-            self.qp.h[5usize][0usize] = c10653;
-            self.qp.h[0usize][5usize] = c10653;
-            self.qp.h[5usize][1usize] = c10655;
-            self.qp.h[1usize][5usize] = c10655;
-            self.qp.h[5usize][2usize] = c10657;
-            self.qp.h[2usize][5usize] = c10657;
-            self.qp.h[5usize][3usize] = c10659;
-            self.qp.h[3usize][5usize] = c10659;
-            self.qp.h[5usize][4usize] = c10661;
-            self.qp.h[4usize][5usize] = c10661;
-            self.qp.h[5usize][5usize] = c10663;
-            self.qp.h[6usize][0usize] = c10668;
-            self.qp.h[0usize][6usize] = c10668;
-            self.qp.h[6usize][1usize] = c10670;
-            self.qp.h[1usize][6usize] = c10670;
-            self.qp.h[6usize][2usize] = c10672;
-            self.qp.h[2usize][6usize] = c10672;
-            self.qp.h[6usize][3usize] = c10674;
-            self.qp.h[3usize][6usize] = c10674;
-            self.qp.h[6usize][4usize] = c10676;
-            self.qp.h[4usize][6usize] = c10676;
-            self.qp.h[6usize][5usize] = c10678;
-            self.qp.h[5usize][6usize] = c10678;
-            self.qp.h[6usize][6usize] = c10680;
-            self.qp.h[7usize][0usize] = c10685;
-            self.qp.h[0usize][7usize] = c10685;
-            self.qp.h[7usize][1usize] = c10687;
-            self.qp.h[1usize][7usize] = c10687;
-            self.qp.h[7usize][2usize] = c10689;
-            self.qp.h[2usize][7usize] = c10689;
-            self.qp.h[7usize][3usize] = c10691;
-            self.qp.h[3usize][7usize] = c10691;
-            self.qp.h[7usize][4usize] = c10693;
-            self.qp.h[4usize][7usize] = c10693;
-            self.qp.h[7usize][5usize] = c10695;
-            self.qp.h[5usize][7usize] = c10695;
-            self.qp.h[7usize][6usize] = c10697;
-            self.qp.h[6usize][7usize] = c10697;
-            self.qp.h[7usize][7usize] = c10699;
-            self.qp.g[0usize] = c10606;
-            self.qp.g[1usize] = c10611;
-            self.qp.g[2usize] = c10618;
-            self.qp.g[3usize] = c10627;
-            self.qp.g[4usize] = c10638;
-            self.qp.g[5usize] = c10651;
-            self.qp.g[6usize] = c10666;
-            self.qp.g[7usize] = c10683;
-            self.qp.a[0usize + 0usize][0usize] = c87;
-            self.qp.a[0usize + 0usize][1usize] = c88;
-            self.qp.a[0usize + 0usize][2usize] = c89;
-            self.qp.a[0usize + 0usize][3usize] = c90;
+            qp.h[0usize][0usize] = c10608;
+            qp.h[1usize][0usize] = c10613;
+            qp.h[0usize][1usize] = c10613;
+            qp.h[1usize][1usize] = c10615;
+            qp.h[2usize][0usize] = c10620;
+            qp.h[0usize][2usize] = c10620;
+            qp.h[2usize][1usize] = c10622;
+            qp.h[1usize][2usize] = c10622;
+            qp.h[2usize][2usize] = c10624;
+            qp.h[3usize][0usize] = c10629;
+            qp.h[0usize][3usize] = c10629;
+            qp.h[3usize][1usize] = c10631;
+            qp.h[1usize][3usize] = c10631;
+            qp.h[3usize][2usize] = c10633;
+            qp.h[2usize][3usize] = c10633;
+            qp.h[3usize][3usize] = c10635;
+            qp.h[4usize][0usize] = c10640;
+            qp.h[0usize][4usize] = c10640;
+            qp.h[4usize][1usize] = c10642;
+            qp.h[1usize][4usize] = c10642;
+            qp.h[4usize][2usize] = c10644;
+            qp.h[2usize][4usize] = c10644;
+            qp.h[4usize][3usize] = c10646;
+            qp.h[3usize][4usize] = c10646;
+            qp.h[4usize][4usize] = c10648;
+            qp.h[5usize][0usize] = c10653;
+            qp.h[0usize][5usize] = c10653;
+            qp.h[5usize][1usize] = c10655;
+            qp.h[1usize][5usize] = c10655;
+            qp.h[5usize][2usize] = c10657;
+            qp.h[2usize][5usize] = c10657;
+            qp.h[5usize][3usize] = c10659;
+            qp.h[3usize][5usize] = c10659;
+            qp.h[5usize][4usize] = c10661;
+            qp.h[4usize][5usize] = c10661;
+            qp.h[5usize][5usize] = c10663;
+            qp.h[6usize][0usize] = c10668;
+            qp.h[0usize][6usize] = c10668;
+            qp.h[6usize][1usize] = c10670;
+            qp.h[1usize][6usize] = c10670;
+            qp.h[6usize][2usize] = c10672;
+            qp.h[2usize][6usize] = c10672;
+            qp.h[6usize][3usize] = c10674;
+            qp.h[3usize][6usize] = c10674;
+            qp.h[6usize][4usize] = c10676;
+            qp.h[4usize][6usize] = c10676;
+            qp.h[6usize][5usize] = c10678;
+            qp.h[5usize][6usize] = c10678;
+            qp.h[6usize][6usize] = c10680;
+            qp.h[7usize][0usize] = c10685;
+            qp.h[0usize][7usize] = c10685;
+            qp.h[7usize][1usize] = c10687;
+            qp.h[1usize][7usize] = c10687;
+            qp.h[7usize][2usize] = c10689;
+            qp.h[2usize][7usize] = c10689;
+            qp.h[7usize][3usize] = c10691;
+            qp.h[3usize][7usize] = c10691;
+            qp.h[7usize][4usize] = c10693;
+            qp.h[4usize][7usize] = c10693;
+            qp.h[7usize][5usize] = c10695;
+            qp.h[5usize][7usize] = c10695;
+            qp.h[7usize][6usize] = c10697;
+            qp.h[6usize][7usize] = c10697;
+            qp.h[7usize][7usize] = c10699;
+            qp.g[0usize] = c10606;
+            qp.g[1usize] = c10611;
+            qp.g[2usize] = c10618;
+            qp.g[3usize] = c10627;
+            qp.g[4usize] = c10638;
+            qp.g[5usize] = c10651;
+            qp.g[6usize] = c10666;
+            qp.g[7usize] = c10683;
+            qp.a[0usize + 0usize][0usize] = c87;
+            qp.a[0usize + 0usize][1usize] = c88;
+            qp.a[0usize + 0usize][2usize] = c89;
+            qp.a[0usize + 0usize][3usize] = c90;
             self.offset[0usize + 0usize] = c134;
-            self.qp.a[20usize + 0usize][0usize] = c87;
-            self.qp.a[20usize + 0usize][1usize] = c88;
-            self.qp.a[20usize + 0usize][2usize] = c89;
-            self.qp.a[20usize + 0usize][3usize] = c90;
+            qp.a[20usize + 0usize][0usize] = c87;
+            qp.a[20usize + 0usize][1usize] = c88;
+            qp.a[20usize + 0usize][2usize] = c89;
+            qp.a[20usize + 0usize][3usize] = c90;
             self.offset[20usize + 0usize] = c134;
-            self.qp.a[40usize + 0usize][0usize] = c91;
-            self.qp.a[40usize + 0usize][1usize] = c92;
-            self.qp.a[40usize + 0usize][2usize] = c93;
-            self.qp.a[40usize + 0usize][3usize] = c94;
+            qp.a[40usize + 0usize][0usize] = c91;
+            qp.a[40usize + 0usize][1usize] = c92;
+            qp.a[40usize + 0usize][2usize] = c93;
+            qp.a[40usize + 0usize][3usize] = c94;
             self.offset[40usize + 0usize] = c142;
-            self.qp.a[60usize + 0usize][0usize] = c91;
-            self.qp.a[60usize + 0usize][1usize] = c92;
-            self.qp.a[60usize + 0usize][2usize] = c93;
-            self.qp.a[60usize + 0usize][3usize] = c94;
+            qp.a[60usize + 0usize][0usize] = c91;
+            qp.a[60usize + 0usize][1usize] = c92;
+            qp.a[60usize + 0usize][2usize] = c93;
+            qp.a[60usize + 0usize][3usize] = c94;
             self.offset[60usize + 0usize] = c142;
-            self.qp.a[0usize + 1usize][0usize] = c331;
-            self.qp.a[0usize + 1usize][1usize] = c332;
-            self.qp.a[0usize + 1usize][2usize] = c333;
-            self.qp.a[0usize + 1usize][3usize] = c334;
-            self.qp.a[0usize + 1usize][4usize] = c259;
-            self.qp.a[0usize + 1usize][5usize] = c260;
-            self.qp.a[0usize + 1usize][6usize] = c261;
-            self.qp.a[0usize + 1usize][7usize] = c262;
+            qp.a[0usize + 1usize][0usize] = c331;
+            qp.a[0usize + 1usize][1usize] = c332;
+            qp.a[0usize + 1usize][2usize] = c333;
+            qp.a[0usize + 1usize][3usize] = c334;
+            qp.a[0usize + 1usize][4usize] = c259;
+            qp.a[0usize + 1usize][5usize] = c260;
+            qp.a[0usize + 1usize][6usize] = c261;
+            qp.a[0usize + 1usize][7usize] = c262;
             self.offset[0usize + 1usize] = c402;
-            self.qp.a[20usize + 1usize][0usize] = c331;
-            self.qp.a[20usize + 1usize][1usize] = c332;
-            self.qp.a[20usize + 1usize][2usize] = c333;
-            self.qp.a[20usize + 1usize][3usize] = c334;
-            self.qp.a[20usize + 1usize][4usize] = c259;
-            self.qp.a[20usize + 1usize][5usize] = c260;
-            self.qp.a[20usize + 1usize][6usize] = c261;
-            self.qp.a[20usize + 1usize][7usize] = c262;
+            qp.a[20usize + 1usize][0usize] = c331;
+            qp.a[20usize + 1usize][1usize] = c332;
+            qp.a[20usize + 1usize][2usize] = c333;
+            qp.a[20usize + 1usize][3usize] = c334;
+            qp.a[20usize + 1usize][4usize] = c259;
+            qp.a[20usize + 1usize][5usize] = c260;
+            qp.a[20usize + 1usize][6usize] = c261;
+            qp.a[20usize + 1usize][7usize] = c262;
             self.offset[20usize + 1usize] = c402;
-            self.qp.a[40usize + 1usize][0usize] = c335;
-            self.qp.a[40usize + 1usize][1usize] = c336;
-            self.qp.a[40usize + 1usize][2usize] = c337;
-            self.qp.a[40usize + 1usize][3usize] = c338;
-            self.qp.a[40usize + 1usize][4usize] = c263;
-            self.qp.a[40usize + 1usize][5usize] = c264;
-            self.qp.a[40usize + 1usize][6usize] = c265;
-            self.qp.a[40usize + 1usize][7usize] = c266;
+            qp.a[40usize + 1usize][0usize] = c335;
+            qp.a[40usize + 1usize][1usize] = c336;
+            qp.a[40usize + 1usize][2usize] = c337;
+            qp.a[40usize + 1usize][3usize] = c338;
+            qp.a[40usize + 1usize][4usize] = c263;
+            qp.a[40usize + 1usize][5usize] = c264;
+            qp.a[40usize + 1usize][6usize] = c265;
+            qp.a[40usize + 1usize][7usize] = c266;
             self.offset[40usize + 1usize] = c418;
-            self.qp.a[60usize + 1usize][0usize] = c335;
-            self.qp.a[60usize + 1usize][1usize] = c336;
-            self.qp.a[60usize + 1usize][2usize] = c337;
-            self.qp.a[60usize + 1usize][3usize] = c338;
-            self.qp.a[60usize + 1usize][4usize] = c263;
-            self.qp.a[60usize + 1usize][5usize] = c264;
-            self.qp.a[60usize + 1usize][6usize] = c265;
-            self.qp.a[60usize + 1usize][7usize] = c266;
+            qp.a[60usize + 1usize][0usize] = c335;
+            qp.a[60usize + 1usize][1usize] = c336;
+            qp.a[60usize + 1usize][2usize] = c337;
+            qp.a[60usize + 1usize][3usize] = c338;
+            qp.a[60usize + 1usize][4usize] = c263;
+            qp.a[60usize + 1usize][5usize] = c264;
+            qp.a[60usize + 1usize][6usize] = c265;
+            qp.a[60usize + 1usize][7usize] = c266;
             self.offset[60usize + 1usize] = c418;
-            self.qp.a[0usize + 2usize][0usize] = c853;
-            self.qp.a[0usize + 2usize][1usize] = c854;
-            self.qp.a[0usize + 2usize][2usize] = c855;
-            self.qp.a[0usize + 2usize][3usize] = c856;
-            self.qp.a[0usize + 2usize][4usize] = c858;
-            self.qp.a[0usize + 2usize][5usize] = c860;
-            self.qp.a[0usize + 2usize][6usize] = c862;
-            self.qp.a[0usize + 2usize][7usize] = c864;
+            qp.a[0usize + 2usize][0usize] = c853;
+            qp.a[0usize + 2usize][1usize] = c854;
+            qp.a[0usize + 2usize][2usize] = c855;
+            qp.a[0usize + 2usize][3usize] = c856;
+            qp.a[0usize + 2usize][4usize] = c858;
+            qp.a[0usize + 2usize][5usize] = c860;
+            qp.a[0usize + 2usize][6usize] = c862;
+            qp.a[0usize + 2usize][7usize] = c864;
             self.offset[0usize + 2usize] = c940;
-            self.qp.a[20usize + 2usize][0usize] = c853;
-            self.qp.a[20usize + 2usize][1usize] = c854;
-            self.qp.a[20usize + 2usize][2usize] = c855;
-            self.qp.a[20usize + 2usize][3usize] = c856;
-            self.qp.a[20usize + 2usize][4usize] = c858;
-            self.qp.a[20usize + 2usize][5usize] = c860;
-            self.qp.a[20usize + 2usize][6usize] = c862;
-            self.qp.a[20usize + 2usize][7usize] = c864;
+            qp.a[20usize + 2usize][0usize] = c853;
+            qp.a[20usize + 2usize][1usize] = c854;
+            qp.a[20usize + 2usize][2usize] = c855;
+            qp.a[20usize + 2usize][3usize] = c856;
+            qp.a[20usize + 2usize][4usize] = c858;
+            qp.a[20usize + 2usize][5usize] = c860;
+            qp.a[20usize + 2usize][6usize] = c862;
+            qp.a[20usize + 2usize][7usize] = c864;
             self.offset[20usize + 2usize] = c940;
-            self.qp.a[40usize + 2usize][0usize] = c865;
-            self.qp.a[40usize + 2usize][1usize] = c866;
-            self.qp.a[40usize + 2usize][2usize] = c867;
-            self.qp.a[40usize + 2usize][3usize] = c868;
-            self.qp.a[40usize + 2usize][4usize] = c870;
-            self.qp.a[40usize + 2usize][5usize] = c872;
-            self.qp.a[40usize + 2usize][6usize] = c874;
-            self.qp.a[40usize + 2usize][7usize] = c876;
+            qp.a[40usize + 2usize][0usize] = c865;
+            qp.a[40usize + 2usize][1usize] = c866;
+            qp.a[40usize + 2usize][2usize] = c867;
+            qp.a[40usize + 2usize][3usize] = c868;
+            qp.a[40usize + 2usize][4usize] = c870;
+            qp.a[40usize + 2usize][5usize] = c872;
+            qp.a[40usize + 2usize][6usize] = c874;
+            qp.a[40usize + 2usize][7usize] = c876;
             self.offset[40usize + 2usize] = c956;
-            self.qp.a[60usize + 2usize][0usize] = c865;
-            self.qp.a[60usize + 2usize][1usize] = c866;
-            self.qp.a[60usize + 2usize][2usize] = c867;
-            self.qp.a[60usize + 2usize][3usize] = c868;
-            self.qp.a[60usize + 2usize][4usize] = c870;
-            self.qp.a[60usize + 2usize][5usize] = c872;
-            self.qp.a[60usize + 2usize][6usize] = c874;
-            self.qp.a[60usize + 2usize][7usize] = c876;
+            qp.a[60usize + 2usize][0usize] = c865;
+            qp.a[60usize + 2usize][1usize] = c866;
+            qp.a[60usize + 2usize][2usize] = c867;
+            qp.a[60usize + 2usize][3usize] = c868;
+            qp.a[60usize + 2usize][4usize] = c870;
+            qp.a[60usize + 2usize][5usize] = c872;
+            qp.a[60usize + 2usize][6usize] = c874;
+            qp.a[60usize + 2usize][7usize] = c876;
             self.offset[60usize + 2usize] = c956;
-            self.qp.a[0usize + 3usize][0usize] = c1409;
-            self.qp.a[0usize + 3usize][1usize] = c1410;
-            self.qp.a[0usize + 3usize][2usize] = c1411;
-            self.qp.a[0usize + 3usize][3usize] = c1412;
-            self.qp.a[0usize + 3usize][4usize] = c1414;
-            self.qp.a[0usize + 3usize][5usize] = c1416;
-            self.qp.a[0usize + 3usize][6usize] = c1418;
-            self.qp.a[0usize + 3usize][7usize] = c1420;
+            qp.a[0usize + 3usize][0usize] = c1409;
+            qp.a[0usize + 3usize][1usize] = c1410;
+            qp.a[0usize + 3usize][2usize] = c1411;
+            qp.a[0usize + 3usize][3usize] = c1412;
+            qp.a[0usize + 3usize][4usize] = c1414;
+            qp.a[0usize + 3usize][5usize] = c1416;
+            qp.a[0usize + 3usize][6usize] = c1418;
+            qp.a[0usize + 3usize][7usize] = c1420;
             self.offset[0usize + 3usize] = c1496;
-            self.qp.a[20usize + 3usize][0usize] = c1409;
-            self.qp.a[20usize + 3usize][1usize] = c1410;
-            self.qp.a[20usize + 3usize][2usize] = c1411;
-            self.qp.a[20usize + 3usize][3usize] = c1412;
-            self.qp.a[20usize + 3usize][4usize] = c1414;
-            self.qp.a[20usize + 3usize][5usize] = c1416;
-            self.qp.a[20usize + 3usize][6usize] = c1418;
-            self.qp.a[20usize + 3usize][7usize] = c1420;
+            qp.a[20usize + 3usize][0usize] = c1409;
+            qp.a[20usize + 3usize][1usize] = c1410;
+            qp.a[20usize + 3usize][2usize] = c1411;
+            qp.a[20usize + 3usize][3usize] = c1412;
+            qp.a[20usize + 3usize][4usize] = c1414;
+            qp.a[20usize + 3usize][5usize] = c1416;
+            qp.a[20usize + 3usize][6usize] = c1418;
+            qp.a[20usize + 3usize][7usize] = c1420;
             self.offset[20usize + 3usize] = c1496;
-            self.qp.a[40usize + 3usize][0usize] = c1421;
-            self.qp.a[40usize + 3usize][1usize] = c1422;
-            self.qp.a[40usize + 3usize][2usize] = c1423;
-            self.qp.a[40usize + 3usize][3usize] = c1424;
-            self.qp.a[40usize + 3usize][4usize] = c1426;
-            self.qp.a[40usize + 3usize][5usize] = c1428;
-            self.qp.a[40usize + 3usize][6usize] = c1430;
-            self.qp.a[40usize + 3usize][7usize] = c1432;
+            qp.a[40usize + 3usize][0usize] = c1421;
+            qp.a[40usize + 3usize][1usize] = c1422;
+            qp.a[40usize + 3usize][2usize] = c1423;
+            qp.a[40usize + 3usize][3usize] = c1424;
+            qp.a[40usize + 3usize][4usize] = c1426;
+            qp.a[40usize + 3usize][5usize] = c1428;
+            qp.a[40usize + 3usize][6usize] = c1430;
+            qp.a[40usize + 3usize][7usize] = c1432;
             self.offset[40usize + 3usize] = c1512;
-            self.qp.a[60usize + 3usize][0usize] = c1421;
-            self.qp.a[60usize + 3usize][1usize] = c1422;
-            self.qp.a[60usize + 3usize][2usize] = c1423;
-            self.qp.a[60usize + 3usize][3usize] = c1424;
-            self.qp.a[60usize + 3usize][4usize] = c1426;
-            self.qp.a[60usize + 3usize][5usize] = c1428;
-            self.qp.a[60usize + 3usize][6usize] = c1430;
-            self.qp.a[60usize + 3usize][7usize] = c1432;
+            qp.a[60usize + 3usize][0usize] = c1421;
+            qp.a[60usize + 3usize][1usize] = c1422;
+            qp.a[60usize + 3usize][2usize] = c1423;
+            qp.a[60usize + 3usize][3usize] = c1424;
+            qp.a[60usize + 3usize][4usize] = c1426;
+            qp.a[60usize + 3usize][5usize] = c1428;
+            qp.a[60usize + 3usize][6usize] = c1430;
+            qp.a[60usize + 3usize][7usize] = c1432;
             self.offset[60usize + 3usize] = c1512;
-            self.qp.a[0usize + 4usize][0usize] = c1965;
-            self.qp.a[0usize + 4usize][1usize] = c1966;
-            self.qp.a[0usize + 4usize][2usize] = c1967;
-            self.qp.a[0usize + 4usize][3usize] = c1968;
-            self.qp.a[0usize + 4usize][4usize] = c1970;
-            self.qp.a[0usize + 4usize][5usize] = c1972;
-            self.qp.a[0usize + 4usize][6usize] = c1974;
-            self.qp.a[0usize + 4usize][7usize] = c1976;
+            qp.a[0usize + 4usize][0usize] = c1965;
+            qp.a[0usize + 4usize][1usize] = c1966;
+            qp.a[0usize + 4usize][2usize] = c1967;
+            qp.a[0usize + 4usize][3usize] = c1968;
+            qp.a[0usize + 4usize][4usize] = c1970;
+            qp.a[0usize + 4usize][5usize] = c1972;
+            qp.a[0usize + 4usize][6usize] = c1974;
+            qp.a[0usize + 4usize][7usize] = c1976;
             self.offset[0usize + 4usize] = c2052;
-            self.qp.a[20usize + 4usize][0usize] = c1965;
-            self.qp.a[20usize + 4usize][1usize] = c1966;
-            self.qp.a[20usize + 4usize][2usize] = c1967;
-            self.qp.a[20usize + 4usize][3usize] = c1968;
-            self.qp.a[20usize + 4usize][4usize] = c1970;
-            self.qp.a[20usize + 4usize][5usize] = c1972;
-            self.qp.a[20usize + 4usize][6usize] = c1974;
-            self.qp.a[20usize + 4usize][7usize] = c1976;
+            qp.a[20usize + 4usize][0usize] = c1965;
+            qp.a[20usize + 4usize][1usize] = c1966;
+            qp.a[20usize + 4usize][2usize] = c1967;
+            qp.a[20usize + 4usize][3usize] = c1968;
+            qp.a[20usize + 4usize][4usize] = c1970;
+            qp.a[20usize + 4usize][5usize] = c1972;
+            qp.a[20usize + 4usize][6usize] = c1974;
+            qp.a[20usize + 4usize][7usize] = c1976;
             self.offset[20usize + 4usize] = c2052;
-            self.qp.a[40usize + 4usize][0usize] = c1977;
-            self.qp.a[40usize + 4usize][1usize] = c1978;
-            self.qp.a[40usize + 4usize][2usize] = c1979;
-            self.qp.a[40usize + 4usize][3usize] = c1980;
-            self.qp.a[40usize + 4usize][4usize] = c1982;
-            self.qp.a[40usize + 4usize][5usize] = c1984;
-            self.qp.a[40usize + 4usize][6usize] = c1986;
-            self.qp.a[40usize + 4usize][7usize] = c1988;
+            qp.a[40usize + 4usize][0usize] = c1977;
+            qp.a[40usize + 4usize][1usize] = c1978;
+            qp.a[40usize + 4usize][2usize] = c1979;
+            qp.a[40usize + 4usize][3usize] = c1980;
+            qp.a[40usize + 4usize][4usize] = c1982;
+            qp.a[40usize + 4usize][5usize] = c1984;
+            qp.a[40usize + 4usize][6usize] = c1986;
+            qp.a[40usize + 4usize][7usize] = c1988;
             self.offset[40usize + 4usize] = c2068;
-            self.qp.a[60usize + 4usize][0usize] = c1977;
-            self.qp.a[60usize + 4usize][1usize] = c1978;
-            self.qp.a[60usize + 4usize][2usize] = c1979;
-            self.qp.a[60usize + 4usize][3usize] = c1980;
-            self.qp.a[60usize + 4usize][4usize] = c1982;
-            self.qp.a[60usize + 4usize][5usize] = c1984;
-            self.qp.a[60usize + 4usize][6usize] = c1986;
-            self.qp.a[60usize + 4usize][7usize] = c1988;
+            qp.a[60usize + 4usize][0usize] = c1977;
+            qp.a[60usize + 4usize][1usize] = c1978;
+            qp.a[60usize + 4usize][2usize] = c1979;
+            qp.a[60usize + 4usize][3usize] = c1980;
+            qp.a[60usize + 4usize][4usize] = c1982;
+            qp.a[60usize + 4usize][5usize] = c1984;
+            qp.a[60usize + 4usize][6usize] = c1986;
+            qp.a[60usize + 4usize][7usize] = c1988;
             self.offset[60usize + 4usize] = c2068;
-            self.qp.a[0usize + 5usize][0usize] = c2521;
-            self.qp.a[0usize + 5usize][1usize] = c2522;
-            self.qp.a[0usize + 5usize][2usize] = c2523;
-            self.qp.a[0usize + 5usize][3usize] = c2524;
-            self.qp.a[0usize + 5usize][4usize] = c2526;
-            self.qp.a[0usize + 5usize][5usize] = c2528;
-            self.qp.a[0usize + 5usize][6usize] = c2530;
-            self.qp.a[0usize + 5usize][7usize] = c2532;
+            qp.a[0usize + 5usize][0usize] = c2521;
+            qp.a[0usize + 5usize][1usize] = c2522;
+            qp.a[0usize + 5usize][2usize] = c2523;
+            qp.a[0usize + 5usize][3usize] = c2524;
+            qp.a[0usize + 5usize][4usize] = c2526;
+            qp.a[0usize + 5usize][5usize] = c2528;
+            qp.a[0usize + 5usize][6usize] = c2530;
+            qp.a[0usize + 5usize][7usize] = c2532;
             self.offset[0usize + 5usize] = c2608;
-            self.qp.a[20usize + 5usize][0usize] = c2521;
-            self.qp.a[20usize + 5usize][1usize] = c2522;
-            self.qp.a[20usize + 5usize][2usize] = c2523;
-            self.qp.a[20usize + 5usize][3usize] = c2524;
-            self.qp.a[20usize + 5usize][4usize] = c2526;
-            self.qp.a[20usize + 5usize][5usize] = c2528;
-            self.qp.a[20usize + 5usize][6usize] = c2530;
-            self.qp.a[20usize + 5usize][7usize] = c2532;
+            qp.a[20usize + 5usize][0usize] = c2521;
+            qp.a[20usize + 5usize][1usize] = c2522;
+            qp.a[20usize + 5usize][2usize] = c2523;
+            qp.a[20usize + 5usize][3usize] = c2524;
+            qp.a[20usize + 5usize][4usize] = c2526;
+            qp.a[20usize + 5usize][5usize] = c2528;
+            qp.a[20usize + 5usize][6usize] = c2530;
+            qp.a[20usize + 5usize][7usize] = c2532;
             self.offset[20usize + 5usize] = c2608;
-            self.qp.a[40usize + 5usize][0usize] = c2533;
-            self.qp.a[40usize + 5usize][1usize] = c2534;
-            self.qp.a[40usize + 5usize][2usize] = c2535;
-            self.qp.a[40usize + 5usize][3usize] = c2536;
-            self.qp.a[40usize + 5usize][4usize] = c2538;
-            self.qp.a[40usize + 5usize][5usize] = c2540;
-            self.qp.a[40usize + 5usize][6usize] = c2542;
-            self.qp.a[40usize + 5usize][7usize] = c2544;
+            qp.a[40usize + 5usize][0usize] = c2533;
+            qp.a[40usize + 5usize][1usize] = c2534;
+            qp.a[40usize + 5usize][2usize] = c2535;
+            qp.a[40usize + 5usize][3usize] = c2536;
+            qp.a[40usize + 5usize][4usize] = c2538;
+            qp.a[40usize + 5usize][5usize] = c2540;
+            qp.a[40usize + 5usize][6usize] = c2542;
+            qp.a[40usize + 5usize][7usize] = c2544;
             self.offset[40usize + 5usize] = c2624;
-            self.qp.a[60usize + 5usize][0usize] = c2533;
-            self.qp.a[60usize + 5usize][1usize] = c2534;
-            self.qp.a[60usize + 5usize][2usize] = c2535;
-            self.qp.a[60usize + 5usize][3usize] = c2536;
-            self.qp.a[60usize + 5usize][4usize] = c2538;
-            self.qp.a[60usize + 5usize][5usize] = c2540;
-            self.qp.a[60usize + 5usize][6usize] = c2542;
-            self.qp.a[60usize + 5usize][7usize] = c2544;
+            qp.a[60usize + 5usize][0usize] = c2533;
+            qp.a[60usize + 5usize][1usize] = c2534;
+            qp.a[60usize + 5usize][2usize] = c2535;
+            qp.a[60usize + 5usize][3usize] = c2536;
+            qp.a[60usize + 5usize][4usize] = c2538;
+            qp.a[60usize + 5usize][5usize] = c2540;
+            qp.a[60usize + 5usize][6usize] = c2542;
+            qp.a[60usize + 5usize][7usize] = c2544;
             self.offset[60usize + 5usize] = c2624;
-            self.qp.a[0usize + 6usize][0usize] = c3077;
-            self.qp.a[0usize + 6usize][1usize] = c3078;
-            self.qp.a[0usize + 6usize][2usize] = c3079;
-            self.qp.a[0usize + 6usize][3usize] = c3080;
-            self.qp.a[0usize + 6usize][4usize] = c3082;
-            self.qp.a[0usize + 6usize][5usize] = c3084;
-            self.qp.a[0usize + 6usize][6usize] = c3086;
-            self.qp.a[0usize + 6usize][7usize] = c3088;
+            qp.a[0usize + 6usize][0usize] = c3077;
+            qp.a[0usize + 6usize][1usize] = c3078;
+            qp.a[0usize + 6usize][2usize] = c3079;
+            qp.a[0usize + 6usize][3usize] = c3080;
+            qp.a[0usize + 6usize][4usize] = c3082;
+            qp.a[0usize + 6usize][5usize] = c3084;
+            qp.a[0usize + 6usize][6usize] = c3086;
+            qp.a[0usize + 6usize][7usize] = c3088;
             self.offset[0usize + 6usize] = c3164;
-            self.qp.a[20usize + 6usize][0usize] = c3077;
-            self.qp.a[20usize + 6usize][1usize] = c3078;
-            self.qp.a[20usize + 6usize][2usize] = c3079;
-            self.qp.a[20usize + 6usize][3usize] = c3080;
-            self.qp.a[20usize + 6usize][4usize] = c3082;
-            self.qp.a[20usize + 6usize][5usize] = c3084;
-            self.qp.a[20usize + 6usize][6usize] = c3086;
-            self.qp.a[20usize + 6usize][7usize] = c3088;
+            qp.a[20usize + 6usize][0usize] = c3077;
+            qp.a[20usize + 6usize][1usize] = c3078;
+            qp.a[20usize + 6usize][2usize] = c3079;
+            qp.a[20usize + 6usize][3usize] = c3080;
+            qp.a[20usize + 6usize][4usize] = c3082;
+            qp.a[20usize + 6usize][5usize] = c3084;
+            qp.a[20usize + 6usize][6usize] = c3086;
+            qp.a[20usize + 6usize][7usize] = c3088;
             self.offset[20usize + 6usize] = c3164;
-            self.qp.a[40usize + 6usize][0usize] = c3089;
-            self.qp.a[40usize + 6usize][1usize] = c3090;
-            self.qp.a[40usize + 6usize][2usize] = c3091;
-            self.qp.a[40usize + 6usize][3usize] = c3092;
-            self.qp.a[40usize + 6usize][4usize] = c3094;
-            self.qp.a[40usize + 6usize][5usize] = c3096;
-            self.qp.a[40usize + 6usize][6usize] = c3098;
-            self.qp.a[40usize + 6usize][7usize] = c3100;
+            qp.a[40usize + 6usize][0usize] = c3089;
+            qp.a[40usize + 6usize][1usize] = c3090;
+            qp.a[40usize + 6usize][2usize] = c3091;
+            qp.a[40usize + 6usize][3usize] = c3092;
+            qp.a[40usize + 6usize][4usize] = c3094;
+            qp.a[40usize + 6usize][5usize] = c3096;
+            qp.a[40usize + 6usize][6usize] = c3098;
+            qp.a[40usize + 6usize][7usize] = c3100;
             self.offset[40usize + 6usize] = c3180;
-            self.qp.a[60usize + 6usize][0usize] = c3089;
-            self.qp.a[60usize + 6usize][1usize] = c3090;
-            self.qp.a[60usize + 6usize][2usize] = c3091;
-            self.qp.a[60usize + 6usize][3usize] = c3092;
-            self.qp.a[60usize + 6usize][4usize] = c3094;
-            self.qp.a[60usize + 6usize][5usize] = c3096;
-            self.qp.a[60usize + 6usize][6usize] = c3098;
-            self.qp.a[60usize + 6usize][7usize] = c3100;
+            qp.a[60usize + 6usize][0usize] = c3089;
+            qp.a[60usize + 6usize][1usize] = c3090;
+            qp.a[60usize + 6usize][2usize] = c3091;
+            qp.a[60usize + 6usize][3usize] = c3092;
+            qp.a[60usize + 6usize][4usize] = c3094;
+            qp.a[60usize + 6usize][5usize] = c3096;
+            qp.a[60usize + 6usize][6usize] = c3098;
+            qp.a[60usize + 6usize][7usize] = c3100;
             self.offset[60usize + 6usize] = c3180;
-            self.qp.a[0usize + 7usize][0usize] = c3633;
-            self.qp.a[0usize + 7usize][1usize] = c3634;
-            self.qp.a[0usize + 7usize][2usize] = c3635;
-            self.qp.a[0usize + 7usize][3usize] = c3636;
-            self.qp.a[0usize + 7usize][4usize] = c3638;
-            self.qp.a[0usize + 7usize][5usize] = c3640;
-            self.qp.a[0usize + 7usize][6usize] = c3642;
-            self.qp.a[0usize + 7usize][7usize] = c3644;
+            qp.a[0usize + 7usize][0usize] = c3633;
+            qp.a[0usize + 7usize][1usize] = c3634;
+            qp.a[0usize + 7usize][2usize] = c3635;
+            qp.a[0usize + 7usize][3usize] = c3636;
+            qp.a[0usize + 7usize][4usize] = c3638;
+            qp.a[0usize + 7usize][5usize] = c3640;
+            qp.a[0usize + 7usize][6usize] = c3642;
+            qp.a[0usize + 7usize][7usize] = c3644;
             self.offset[0usize + 7usize] = c3720;
-            self.qp.a[20usize + 7usize][0usize] = c3633;
-            self.qp.a[20usize + 7usize][1usize] = c3634;
-            self.qp.a[20usize + 7usize][2usize] = c3635;
-            self.qp.a[20usize + 7usize][3usize] = c3636;
-            self.qp.a[20usize + 7usize][4usize] = c3638;
-            self.qp.a[20usize + 7usize][5usize] = c3640;
-            self.qp.a[20usize + 7usize][6usize] = c3642;
-            self.qp.a[20usize + 7usize][7usize] = c3644;
+            qp.a[20usize + 7usize][0usize] = c3633;
+            qp.a[20usize + 7usize][1usize] = c3634;
+            qp.a[20usize + 7usize][2usize] = c3635;
+            qp.a[20usize + 7usize][3usize] = c3636;
+            qp.a[20usize + 7usize][4usize] = c3638;
+            qp.a[20usize + 7usize][5usize] = c3640;
+            qp.a[20usize + 7usize][6usize] = c3642;
+            qp.a[20usize + 7usize][7usize] = c3644;
             self.offset[20usize + 7usize] = c3720;
-            self.qp.a[40usize + 7usize][0usize] = c3645;
-            self.qp.a[40usize + 7usize][1usize] = c3646;
-            self.qp.a[40usize + 7usize][2usize] = c3647;
-            self.qp.a[40usize + 7usize][3usize] = c3648;
-            self.qp.a[40usize + 7usize][4usize] = c3650;
-            self.qp.a[40usize + 7usize][5usize] = c3652;
-            self.qp.a[40usize + 7usize][6usize] = c3654;
-            self.qp.a[40usize + 7usize][7usize] = c3656;
+            qp.a[40usize + 7usize][0usize] = c3645;
+            qp.a[40usize + 7usize][1usize] = c3646;
+            qp.a[40usize + 7usize][2usize] = c3647;
+            qp.a[40usize + 7usize][3usize] = c3648;
+            qp.a[40usize + 7usize][4usize] = c3650;
+            qp.a[40usize + 7usize][5usize] = c3652;
+            qp.a[40usize + 7usize][6usize] = c3654;
+            qp.a[40usize + 7usize][7usize] = c3656;
             self.offset[40usize + 7usize] = c3736;
-            self.qp.a[60usize + 7usize][0usize] = c3645;
-            self.qp.a[60usize + 7usize][1usize] = c3646;
-            self.qp.a[60usize + 7usize][2usize] = c3647;
-            self.qp.a[60usize + 7usize][3usize] = c3648;
-            self.qp.a[60usize + 7usize][4usize] = c3650;
-            self.qp.a[60usize + 7usize][5usize] = c3652;
-            self.qp.a[60usize + 7usize][6usize] = c3654;
-            self.qp.a[60usize + 7usize][7usize] = c3656;
+            qp.a[60usize + 7usize][0usize] = c3645;
+            qp.a[60usize + 7usize][1usize] = c3646;
+            qp.a[60usize + 7usize][2usize] = c3647;
+            qp.a[60usize + 7usize][3usize] = c3648;
+            qp.a[60usize + 7usize][4usize] = c3650;
+            qp.a[60usize + 7usize][5usize] = c3652;
+            qp.a[60usize + 7usize][6usize] = c3654;
+            qp.a[60usize + 7usize][7usize] = c3656;
             self.offset[60usize + 7usize] = c3736;
-            self.qp.a[0usize + 8usize][0usize] = c4189;
-            self.qp.a[0usize + 8usize][1usize] = c4190;
-            self.qp.a[0usize + 8usize][2usize] = c4191;
-            self.qp.a[0usize + 8usize][3usize] = c4192;
-            self.qp.a[0usize + 8usize][4usize] = c4194;
-            self.qp.a[0usize + 8usize][5usize] = c4196;
-            self.qp.a[0usize + 8usize][6usize] = c4198;
-            self.qp.a[0usize + 8usize][7usize] = c4200;
+            qp.a[0usize + 8usize][0usize] = c4189;
+            qp.a[0usize + 8usize][1usize] = c4190;
+            qp.a[0usize + 8usize][2usize] = c4191;
+            qp.a[0usize + 8usize][3usize] = c4192;
+            qp.a[0usize + 8usize][4usize] = c4194;
+            qp.a[0usize + 8usize][5usize] = c4196;
+            qp.a[0usize + 8usize][6usize] = c4198;
+            qp.a[0usize + 8usize][7usize] = c4200;
             self.offset[0usize + 8usize] = c4276;
-            self.qp.a[20usize + 8usize][0usize] = c4189;
-            self.qp.a[20usize + 8usize][1usize] = c4190;
-            self.qp.a[20usize + 8usize][2usize] = c4191;
-            self.qp.a[20usize + 8usize][3usize] = c4192;
-            self.qp.a[20usize + 8usize][4usize] = c4194;
-            self.qp.a[20usize + 8usize][5usize] = c4196;
-            self.qp.a[20usize + 8usize][6usize] = c4198;
-            self.qp.a[20usize + 8usize][7usize] = c4200;
+            qp.a[20usize + 8usize][0usize] = c4189;
+            qp.a[20usize + 8usize][1usize] = c4190;
+            qp.a[20usize + 8usize][2usize] = c4191;
+            qp.a[20usize + 8usize][3usize] = c4192;
+            qp.a[20usize + 8usize][4usize] = c4194;
+            qp.a[20usize + 8usize][5usize] = c4196;
+            qp.a[20usize + 8usize][6usize] = c4198;
+            qp.a[20usize + 8usize][7usize] = c4200;
             self.offset[20usize + 8usize] = c4276;
-            self.qp.a[40usize + 8usize][0usize] = c4201;
-            self.qp.a[40usize + 8usize][1usize] = c4202;
-            self.qp.a[40usize + 8usize][2usize] = c4203;
-            self.qp.a[40usize + 8usize][3usize] = c4204;
-            self.qp.a[40usize + 8usize][4usize] = c4206;
-            self.qp.a[40usize + 8usize][5usize] = c4208;
-            self.qp.a[40usize + 8usize][6usize] = c4210;
-            self.qp.a[40usize + 8usize][7usize] = c4212;
+            qp.a[40usize + 8usize][0usize] = c4201;
+            qp.a[40usize + 8usize][1usize] = c4202;
+            qp.a[40usize + 8usize][2usize] = c4203;
+            qp.a[40usize + 8usize][3usize] = c4204;
+            qp.a[40usize + 8usize][4usize] = c4206;
+            qp.a[40usize + 8usize][5usize] = c4208;
+            qp.a[40usize + 8usize][6usize] = c4210;
+            qp.a[40usize + 8usize][7usize] = c4212;
             self.offset[40usize + 8usize] = c4292;
-            self.qp.a[60usize + 8usize][0usize] = c4201;
-            self.qp.a[60usize + 8usize][1usize] = c4202;
-            self.qp.a[60usize + 8usize][2usize] = c4203;
-            self.qp.a[60usize + 8usize][3usize] = c4204;
-            self.qp.a[60usize + 8usize][4usize] = c4206;
-            self.qp.a[60usize + 8usize][5usize] = c4208;
-            self.qp.a[60usize + 8usize][6usize] = c4210;
-            self.qp.a[60usize + 8usize][7usize] = c4212;
+            qp.a[60usize + 8usize][0usize] = c4201;
+            qp.a[60usize + 8usize][1usize] = c4202;
+            qp.a[60usize + 8usize][2usize] = c4203;
+            qp.a[60usize + 8usize][3usize] = c4204;
+            qp.a[60usize + 8usize][4usize] = c4206;
+            qp.a[60usize + 8usize][5usize] = c4208;
+            qp.a[60usize + 8usize][6usize] = c4210;
+            qp.a[60usize + 8usize][7usize] = c4212;
             self.offset[60usize + 8usize] = c4292;
-            self.qp.a[0usize + 9usize][0usize] = c4745;
-            self.qp.a[0usize + 9usize][1usize] = c4746;
-            self.qp.a[0usize + 9usize][2usize] = c4747;
-            self.qp.a[0usize + 9usize][3usize] = c4748;
-            self.qp.a[0usize + 9usize][4usize] = c4750;
-            self.qp.a[0usize + 9usize][5usize] = c4752;
-            self.qp.a[0usize + 9usize][6usize] = c4754;
-            self.qp.a[0usize + 9usize][7usize] = c4756;
+            qp.a[0usize + 9usize][0usize] = c4745;
+            qp.a[0usize + 9usize][1usize] = c4746;
+            qp.a[0usize + 9usize][2usize] = c4747;
+            qp.a[0usize + 9usize][3usize] = c4748;
+            qp.a[0usize + 9usize][4usize] = c4750;
+            qp.a[0usize + 9usize][5usize] = c4752;
+            qp.a[0usize + 9usize][6usize] = c4754;
+            qp.a[0usize + 9usize][7usize] = c4756;
             self.offset[0usize + 9usize] = c4832;
-            self.qp.a[20usize + 9usize][0usize] = c4745;
-            self.qp.a[20usize + 9usize][1usize] = c4746;
-            self.qp.a[20usize + 9usize][2usize] = c4747;
-            self.qp.a[20usize + 9usize][3usize] = c4748;
-            self.qp.a[20usize + 9usize][4usize] = c4750;
-            self.qp.a[20usize + 9usize][5usize] = c4752;
-            self.qp.a[20usize + 9usize][6usize] = c4754;
-            self.qp.a[20usize + 9usize][7usize] = c4756;
+            qp.a[20usize + 9usize][0usize] = c4745;
+            qp.a[20usize + 9usize][1usize] = c4746;
+            qp.a[20usize + 9usize][2usize] = c4747;
+            qp.a[20usize + 9usize][3usize] = c4748;
+            qp.a[20usize + 9usize][4usize] = c4750;
+            qp.a[20usize + 9usize][5usize] = c4752;
+            qp.a[20usize + 9usize][6usize] = c4754;
+            qp.a[20usize + 9usize][7usize] = c4756;
             self.offset[20usize + 9usize] = c4832;
-            self.qp.a[40usize + 9usize][0usize] = c4757;
-            self.qp.a[40usize + 9usize][1usize] = c4758;
-            self.qp.a[40usize + 9usize][2usize] = c4759;
-            self.qp.a[40usize + 9usize][3usize] = c4760;
-            self.qp.a[40usize + 9usize][4usize] = c4762;
-            self.qp.a[40usize + 9usize][5usize] = c4764;
-            self.qp.a[40usize + 9usize][6usize] = c4766;
-            self.qp.a[40usize + 9usize][7usize] = c4768;
+            qp.a[40usize + 9usize][0usize] = c4757;
+            qp.a[40usize + 9usize][1usize] = c4758;
+            qp.a[40usize + 9usize][2usize] = c4759;
+            qp.a[40usize + 9usize][3usize] = c4760;
+            qp.a[40usize + 9usize][4usize] = c4762;
+            qp.a[40usize + 9usize][5usize] = c4764;
+            qp.a[40usize + 9usize][6usize] = c4766;
+            qp.a[40usize + 9usize][7usize] = c4768;
             self.offset[40usize + 9usize] = c4848;
-            self.qp.a[60usize + 9usize][0usize] = c4757;
-            self.qp.a[60usize + 9usize][1usize] = c4758;
-            self.qp.a[60usize + 9usize][2usize] = c4759;
-            self.qp.a[60usize + 9usize][3usize] = c4760;
-            self.qp.a[60usize + 9usize][4usize] = c4762;
-            self.qp.a[60usize + 9usize][5usize] = c4764;
-            self.qp.a[60usize + 9usize][6usize] = c4766;
-            self.qp.a[60usize + 9usize][7usize] = c4768;
+            qp.a[60usize + 9usize][0usize] = c4757;
+            qp.a[60usize + 9usize][1usize] = c4758;
+            qp.a[60usize + 9usize][2usize] = c4759;
+            qp.a[60usize + 9usize][3usize] = c4760;
+            qp.a[60usize + 9usize][4usize] = c4762;
+            qp.a[60usize + 9usize][5usize] = c4764;
+            qp.a[60usize + 9usize][6usize] = c4766;
+            qp.a[60usize + 9usize][7usize] = c4768;
             self.offset[60usize + 9usize] = c4848;
-            self.qp.a[0usize + 10usize][0usize] = c5301;
-            self.qp.a[0usize + 10usize][1usize] = c5302;
-            self.qp.a[0usize + 10usize][2usize] = c5303;
-            self.qp.a[0usize + 10usize][3usize] = c5304;
-            self.qp.a[0usize + 10usize][4usize] = c5306;
-            self.qp.a[0usize + 10usize][5usize] = c5308;
-            self.qp.a[0usize + 10usize][6usize] = c5310;
-            self.qp.a[0usize + 10usize][7usize] = c5312;
+            qp.a[0usize + 10usize][0usize] = c5301;
+            qp.a[0usize + 10usize][1usize] = c5302;
+            qp.a[0usize + 10usize][2usize] = c5303;
+            qp.a[0usize + 10usize][3usize] = c5304;
+            qp.a[0usize + 10usize][4usize] = c5306;
+            qp.a[0usize + 10usize][5usize] = c5308;
+            qp.a[0usize + 10usize][6usize] = c5310;
+            qp.a[0usize + 10usize][7usize] = c5312;
             self.offset[0usize + 10usize] = c5388;
-            self.qp.a[20usize + 10usize][0usize] = c5301;
-            self.qp.a[20usize + 10usize][1usize] = c5302;
-            self.qp.a[20usize + 10usize][2usize] = c5303;
-            self.qp.a[20usize + 10usize][3usize] = c5304;
-            self.qp.a[20usize + 10usize][4usize] = c5306;
-            self.qp.a[20usize + 10usize][5usize] = c5308;
-            self.qp.a[20usize + 10usize][6usize] = c5310;
-            self.qp.a[20usize + 10usize][7usize] = c5312;
+            qp.a[20usize + 10usize][0usize] = c5301;
+            qp.a[20usize + 10usize][1usize] = c5302;
+            qp.a[20usize + 10usize][2usize] = c5303;
+            qp.a[20usize + 10usize][3usize] = c5304;
+            qp.a[20usize + 10usize][4usize] = c5306;
+            qp.a[20usize + 10usize][5usize] = c5308;
+            qp.a[20usize + 10usize][6usize] = c5310;
+            qp.a[20usize + 10usize][7usize] = c5312;
             self.offset[20usize + 10usize] = c5388;
-            self.qp.a[40usize + 10usize][0usize] = c5313;
-            self.qp.a[40usize + 10usize][1usize] = c5314;
-            self.qp.a[40usize + 10usize][2usize] = c5315;
-            self.qp.a[40usize + 10usize][3usize] = c5316;
-            self.qp.a[40usize + 10usize][4usize] = c5318;
-            self.qp.a[40usize + 10usize][5usize] = c5320;
-            self.qp.a[40usize + 10usize][6usize] = c5322;
-            self.qp.a[40usize + 10usize][7usize] = c5324;
+            qp.a[40usize + 10usize][0usize] = c5313;
+            qp.a[40usize + 10usize][1usize] = c5314;
+            qp.a[40usize + 10usize][2usize] = c5315;
+            qp.a[40usize + 10usize][3usize] = c5316;
+            qp.a[40usize + 10usize][4usize] = c5318;
+            qp.a[40usize + 10usize][5usize] = c5320;
+            qp.a[40usize + 10usize][6usize] = c5322;
+            qp.a[40usize + 10usize][7usize] = c5324;
             self.offset[40usize + 10usize] = c5404;
-            self.qp.a[60usize + 10usize][0usize] = c5313;
-            self.qp.a[60usize + 10usize][1usize] = c5314;
-            self.qp.a[60usize + 10usize][2usize] = c5315;
-            self.qp.a[60usize + 10usize][3usize] = c5316;
-            self.qp.a[60usize + 10usize][4usize] = c5318;
-            self.qp.a[60usize + 10usize][5usize] = c5320;
-            self.qp.a[60usize + 10usize][6usize] = c5322;
-            self.qp.a[60usize + 10usize][7usize] = c5324;
+            qp.a[60usize + 10usize][0usize] = c5313;
+            qp.a[60usize + 10usize][1usize] = c5314;
+            qp.a[60usize + 10usize][2usize] = c5315;
+            qp.a[60usize + 10usize][3usize] = c5316;
+            qp.a[60usize + 10usize][4usize] = c5318;
+            qp.a[60usize + 10usize][5usize] = c5320;
+            qp.a[60usize + 10usize][6usize] = c5322;
+            qp.a[60usize + 10usize][7usize] = c5324;
             self.offset[60usize + 10usize] = c5404;
-            self.qp.a[0usize + 11usize][0usize] = c5857;
-            self.qp.a[0usize + 11usize][1usize] = c5858;
-            self.qp.a[0usize + 11usize][2usize] = c5859;
-            self.qp.a[0usize + 11usize][3usize] = c5860;
-            self.qp.a[0usize + 11usize][4usize] = c5862;
-            self.qp.a[0usize + 11usize][5usize] = c5864;
-            self.qp.a[0usize + 11usize][6usize] = c5866;
-            self.qp.a[0usize + 11usize][7usize] = c5868;
+            qp.a[0usize + 11usize][0usize] = c5857;
+            qp.a[0usize + 11usize][1usize] = c5858;
+            qp.a[0usize + 11usize][2usize] = c5859;
+            qp.a[0usize + 11usize][3usize] = c5860;
+            qp.a[0usize + 11usize][4usize] = c5862;
+            qp.a[0usize + 11usize][5usize] = c5864;
+            qp.a[0usize + 11usize][6usize] = c5866;
+            qp.a[0usize + 11usize][7usize] = c5868;
             self.offset[0usize + 11usize] = c5944;
-            self.qp.a[20usize + 11usize][0usize] = c5857;
-            self.qp.a[20usize + 11usize][1usize] = c5858;
-            self.qp.a[20usize + 11usize][2usize] = c5859;
-            self.qp.a[20usize + 11usize][3usize] = c5860;
-            self.qp.a[20usize + 11usize][4usize] = c5862;
-            self.qp.a[20usize + 11usize][5usize] = c5864;
-            self.qp.a[20usize + 11usize][6usize] = c5866;
-            self.qp.a[20usize + 11usize][7usize] = c5868;
+            qp.a[20usize + 11usize][0usize] = c5857;
+            qp.a[20usize + 11usize][1usize] = c5858;
+            qp.a[20usize + 11usize][2usize] = c5859;
+            qp.a[20usize + 11usize][3usize] = c5860;
+            qp.a[20usize + 11usize][4usize] = c5862;
+            qp.a[20usize + 11usize][5usize] = c5864;
+            qp.a[20usize + 11usize][6usize] = c5866;
+            qp.a[20usize + 11usize][7usize] = c5868;
             self.offset[20usize + 11usize] = c5944;
-            self.qp.a[40usize + 11usize][0usize] = c5869;
-            self.qp.a[40usize + 11usize][1usize] = c5870;
-            self.qp.a[40usize + 11usize][2usize] = c5871;
-            self.qp.a[40usize + 11usize][3usize] = c5872;
-            self.qp.a[40usize + 11usize][4usize] = c5874;
-            self.qp.a[40usize + 11usize][5usize] = c5876;
-            self.qp.a[40usize + 11usize][6usize] = c5878;
-            self.qp.a[40usize + 11usize][7usize] = c5880;
+            qp.a[40usize + 11usize][0usize] = c5869;
+            qp.a[40usize + 11usize][1usize] = c5870;
+            qp.a[40usize + 11usize][2usize] = c5871;
+            qp.a[40usize + 11usize][3usize] = c5872;
+            qp.a[40usize + 11usize][4usize] = c5874;
+            qp.a[40usize + 11usize][5usize] = c5876;
+            qp.a[40usize + 11usize][6usize] = c5878;
+            qp.a[40usize + 11usize][7usize] = c5880;
             self.offset[40usize + 11usize] = c5960;
-            self.qp.a[60usize + 11usize][0usize] = c5869;
-            self.qp.a[60usize + 11usize][1usize] = c5870;
-            self.qp.a[60usize + 11usize][2usize] = c5871;
-            self.qp.a[60usize + 11usize][3usize] = c5872;
-            self.qp.a[60usize + 11usize][4usize] = c5874;
-            self.qp.a[60usize + 11usize][5usize] = c5876;
-            self.qp.a[60usize + 11usize][6usize] = c5878;
-            self.qp.a[60usize + 11usize][7usize] = c5880;
+            qp.a[60usize + 11usize][0usize] = c5869;
+            qp.a[60usize + 11usize][1usize] = c5870;
+            qp.a[60usize + 11usize][2usize] = c5871;
+            qp.a[60usize + 11usize][3usize] = c5872;
+            qp.a[60usize + 11usize][4usize] = c5874;
+            qp.a[60usize + 11usize][5usize] = c5876;
+            qp.a[60usize + 11usize][6usize] = c5878;
+            qp.a[60usize + 11usize][7usize] = c5880;
             self.offset[60usize + 11usize] = c5960;
-            self.qp.a[0usize + 12usize][0usize] = c6413;
-            self.qp.a[0usize + 12usize][1usize] = c6414;
-            self.qp.a[0usize + 12usize][2usize] = c6415;
-            self.qp.a[0usize + 12usize][3usize] = c6416;
-            self.qp.a[0usize + 12usize][4usize] = c6418;
-            self.qp.a[0usize + 12usize][5usize] = c6420;
-            self.qp.a[0usize + 12usize][6usize] = c6422;
-            self.qp.a[0usize + 12usize][7usize] = c6424;
+            qp.a[0usize + 12usize][0usize] = c6413;
+            qp.a[0usize + 12usize][1usize] = c6414;
+            qp.a[0usize + 12usize][2usize] = c6415;
+            qp.a[0usize + 12usize][3usize] = c6416;
+            qp.a[0usize + 12usize][4usize] = c6418;
+            qp.a[0usize + 12usize][5usize] = c6420;
+            qp.a[0usize + 12usize][6usize] = c6422;
+            qp.a[0usize + 12usize][7usize] = c6424;
             self.offset[0usize + 12usize] = c6500;
-            self.qp.a[20usize + 12usize][0usize] = c6413;
-            self.qp.a[20usize + 12usize][1usize] = c6414;
-            self.qp.a[20usize + 12usize][2usize] = c6415;
-            self.qp.a[20usize + 12usize][3usize] = c6416;
-            self.qp.a[20usize + 12usize][4usize] = c6418;
-            self.qp.a[20usize + 12usize][5usize] = c6420;
-            self.qp.a[20usize + 12usize][6usize] = c6422;
-            self.qp.a[20usize + 12usize][7usize] = c6424;
+            qp.a[20usize + 12usize][0usize] = c6413;
+            qp.a[20usize + 12usize][1usize] = c6414;
+            qp.a[20usize + 12usize][2usize] = c6415;
+            qp.a[20usize + 12usize][3usize] = c6416;
+            qp.a[20usize + 12usize][4usize] = c6418;
+            qp.a[20usize + 12usize][5usize] = c6420;
+            qp.a[20usize + 12usize][6usize] = c6422;
+            qp.a[20usize + 12usize][7usize] = c6424;
             self.offset[20usize + 12usize] = c6500;
-            self.qp.a[40usize + 12usize][0usize] = c6425;
-            self.qp.a[40usize + 12usize][1usize] = c6426;
-            self.qp.a[40usize + 12usize][2usize] = c6427;
-            self.qp.a[40usize + 12usize][3usize] = c6428;
-            self.qp.a[40usize + 12usize][4usize] = c6430;
-            self.qp.a[40usize + 12usize][5usize] = c6432;
-            self.qp.a[40usize + 12usize][6usize] = c6434;
-            self.qp.a[40usize + 12usize][7usize] = c6436;
+            qp.a[40usize + 12usize][0usize] = c6425;
+            qp.a[40usize + 12usize][1usize] = c6426;
+            qp.a[40usize + 12usize][2usize] = c6427;
+            qp.a[40usize + 12usize][3usize] = c6428;
+            qp.a[40usize + 12usize][4usize] = c6430;
+            qp.a[40usize + 12usize][5usize] = c6432;
+            qp.a[40usize + 12usize][6usize] = c6434;
+            qp.a[40usize + 12usize][7usize] = c6436;
             self.offset[40usize + 12usize] = c6516;
-            self.qp.a[60usize + 12usize][0usize] = c6425;
-            self.qp.a[60usize + 12usize][1usize] = c6426;
-            self.qp.a[60usize + 12usize][2usize] = c6427;
-            self.qp.a[60usize + 12usize][3usize] = c6428;
-            self.qp.a[60usize + 12usize][4usize] = c6430;
-            self.qp.a[60usize + 12usize][5usize] = c6432;
-            self.qp.a[60usize + 12usize][6usize] = c6434;
-            self.qp.a[60usize + 12usize][7usize] = c6436;
+            qp.a[60usize + 12usize][0usize] = c6425;
+            qp.a[60usize + 12usize][1usize] = c6426;
+            qp.a[60usize + 12usize][2usize] = c6427;
+            qp.a[60usize + 12usize][3usize] = c6428;
+            qp.a[60usize + 12usize][4usize] = c6430;
+            qp.a[60usize + 12usize][5usize] = c6432;
+            qp.a[60usize + 12usize][6usize] = c6434;
+            qp.a[60usize + 12usize][7usize] = c6436;
             self.offset[60usize + 12usize] = c6516;
-            self.qp.a[0usize + 13usize][0usize] = c6969;
-            self.qp.a[0usize + 13usize][1usize] = c6970;
-            self.qp.a[0usize + 13usize][2usize] = c6971;
-            self.qp.a[0usize + 13usize][3usize] = c6972;
-            self.qp.a[0usize + 13usize][4usize] = c6974;
-            self.qp.a[0usize + 13usize][5usize] = c6976;
-            self.qp.a[0usize + 13usize][6usize] = c6978;
-            self.qp.a[0usize + 13usize][7usize] = c6980;
+            qp.a[0usize + 13usize][0usize] = c6969;
+            qp.a[0usize + 13usize][1usize] = c6970;
+            qp.a[0usize + 13usize][2usize] = c6971;
+            qp.a[0usize + 13usize][3usize] = c6972;
+            qp.a[0usize + 13usize][4usize] = c6974;
+            qp.a[0usize + 13usize][5usize] = c6976;
+            qp.a[0usize + 13usize][6usize] = c6978;
+            qp.a[0usize + 13usize][7usize] = c6980;
             self.offset[0usize + 13usize] = c7056;
-            self.qp.a[20usize + 13usize][0usize] = c6969;
-            self.qp.a[20usize + 13usize][1usize] = c6970;
-            self.qp.a[20usize + 13usize][2usize] = c6971;
-            self.qp.a[20usize + 13usize][3usize] = c6972;
-            self.qp.a[20usize + 13usize][4usize] = c6974;
-            self.qp.a[20usize + 13usize][5usize] = c6976;
-            self.qp.a[20usize + 13usize][6usize] = c6978;
-            self.qp.a[20usize + 13usize][7usize] = c6980;
+            qp.a[20usize + 13usize][0usize] = c6969;
+            qp.a[20usize + 13usize][1usize] = c6970;
+            qp.a[20usize + 13usize][2usize] = c6971;
+            qp.a[20usize + 13usize][3usize] = c6972;
+            qp.a[20usize + 13usize][4usize] = c6974;
+            qp.a[20usize + 13usize][5usize] = c6976;
+            qp.a[20usize + 13usize][6usize] = c6978;
+            qp.a[20usize + 13usize][7usize] = c6980;
             self.offset[20usize + 13usize] = c7056;
-            self.qp.a[40usize + 13usize][0usize] = c6981;
-            self.qp.a[40usize + 13usize][1usize] = c6982;
-            self.qp.a[40usize + 13usize][2usize] = c6983;
-            self.qp.a[40usize + 13usize][3usize] = c6984;
-            self.qp.a[40usize + 13usize][4usize] = c6986;
-            self.qp.a[40usize + 13usize][5usize] = c6988;
-            self.qp.a[40usize + 13usize][6usize] = c6990;
-            self.qp.a[40usize + 13usize][7usize] = c6992;
+            qp.a[40usize + 13usize][0usize] = c6981;
+            qp.a[40usize + 13usize][1usize] = c6982;
+            qp.a[40usize + 13usize][2usize] = c6983;
+            qp.a[40usize + 13usize][3usize] = c6984;
+            qp.a[40usize + 13usize][4usize] = c6986;
+            qp.a[40usize + 13usize][5usize] = c6988;
+            qp.a[40usize + 13usize][6usize] = c6990;
+            qp.a[40usize + 13usize][7usize] = c6992;
             self.offset[40usize + 13usize] = c7072;
-            self.qp.a[60usize + 13usize][0usize] = c6981;
-            self.qp.a[60usize + 13usize][1usize] = c6982;
-            self.qp.a[60usize + 13usize][2usize] = c6983;
-            self.qp.a[60usize + 13usize][3usize] = c6984;
-            self.qp.a[60usize + 13usize][4usize] = c6986;
-            self.qp.a[60usize + 13usize][5usize] = c6988;
-            self.qp.a[60usize + 13usize][6usize] = c6990;
-            self.qp.a[60usize + 13usize][7usize] = c6992;
+            qp.a[60usize + 13usize][0usize] = c6981;
+            qp.a[60usize + 13usize][1usize] = c6982;
+            qp.a[60usize + 13usize][2usize] = c6983;
+            qp.a[60usize + 13usize][3usize] = c6984;
+            qp.a[60usize + 13usize][4usize] = c6986;
+            qp.a[60usize + 13usize][5usize] = c6988;
+            qp.a[60usize + 13usize][6usize] = c6990;
+            qp.a[60usize + 13usize][7usize] = c6992;
             self.offset[60usize + 13usize] = c7072;
-            self.qp.a[0usize + 14usize][0usize] = c7525;
-            self.qp.a[0usize + 14usize][1usize] = c7526;
-            self.qp.a[0usize + 14usize][2usize] = c7527;
-            self.qp.a[0usize + 14usize][3usize] = c7528;
-            self.qp.a[0usize + 14usize][4usize] = c7530;
-            self.qp.a[0usize + 14usize][5usize] = c7532;
-            self.qp.a[0usize + 14usize][6usize] = c7534;
-            self.qp.a[0usize + 14usize][7usize] = c7536;
+            qp.a[0usize + 14usize][0usize] = c7525;
+            qp.a[0usize + 14usize][1usize] = c7526;
+            qp.a[0usize + 14usize][2usize] = c7527;
+            qp.a[0usize + 14usize][3usize] = c7528;
+            qp.a[0usize + 14usize][4usize] = c7530;
+            qp.a[0usize + 14usize][5usize] = c7532;
+            qp.a[0usize + 14usize][6usize] = c7534;
+            qp.a[0usize + 14usize][7usize] = c7536;
             self.offset[0usize + 14usize] = c7612;
-            self.qp.a[20usize + 14usize][0usize] = c7525;
-            self.qp.a[20usize + 14usize][1usize] = c7526;
-            self.qp.a[20usize + 14usize][2usize] = c7527;
-            self.qp.a[20usize + 14usize][3usize] = c7528;
-            self.qp.a[20usize + 14usize][4usize] = c7530;
-            self.qp.a[20usize + 14usize][5usize] = c7532;
-            self.qp.a[20usize + 14usize][6usize] = c7534;
-            self.qp.a[20usize + 14usize][7usize] = c7536;
+            qp.a[20usize + 14usize][0usize] = c7525;
+            qp.a[20usize + 14usize][1usize] = c7526;
+            qp.a[20usize + 14usize][2usize] = c7527;
+            qp.a[20usize + 14usize][3usize] = c7528;
+            qp.a[20usize + 14usize][4usize] = c7530;
+            qp.a[20usize + 14usize][5usize] = c7532;
+            qp.a[20usize + 14usize][6usize] = c7534;
+            qp.a[20usize + 14usize][7usize] = c7536;
             self.offset[20usize + 14usize] = c7612;
-            self.qp.a[40usize + 14usize][0usize] = c7537;
-            self.qp.a[40usize + 14usize][1usize] = c7538;
-            self.qp.a[40usize + 14usize][2usize] = c7539;
-            self.qp.a[40usize + 14usize][3usize] = c7540;
-            self.qp.a[40usize + 14usize][4usize] = c7542;
-            self.qp.a[40usize + 14usize][5usize] = c7544;
-            self.qp.a[40usize + 14usize][6usize] = c7546;
-            self.qp.a[40usize + 14usize][7usize] = c7548;
+            qp.a[40usize + 14usize][0usize] = c7537;
+            qp.a[40usize + 14usize][1usize] = c7538;
+            qp.a[40usize + 14usize][2usize] = c7539;
+            qp.a[40usize + 14usize][3usize] = c7540;
+            qp.a[40usize + 14usize][4usize] = c7542;
+            qp.a[40usize + 14usize][5usize] = c7544;
+            qp.a[40usize + 14usize][6usize] = c7546;
+            qp.a[40usize + 14usize][7usize] = c7548;
             self.offset[40usize + 14usize] = c7628;
-            self.qp.a[60usize + 14usize][0usize] = c7537;
-            self.qp.a[60usize + 14usize][1usize] = c7538;
-            self.qp.a[60usize + 14usize][2usize] = c7539;
-            self.qp.a[60usize + 14usize][3usize] = c7540;
-            self.qp.a[60usize + 14usize][4usize] = c7542;
-            self.qp.a[60usize + 14usize][5usize] = c7544;
-            self.qp.a[60usize + 14usize][6usize] = c7546;
-            self.qp.a[60usize + 14usize][7usize] = c7548;
+            qp.a[60usize + 14usize][0usize] = c7537;
+            qp.a[60usize + 14usize][1usize] = c7538;
+            qp.a[60usize + 14usize][2usize] = c7539;
+            qp.a[60usize + 14usize][3usize] = c7540;
+            qp.a[60usize + 14usize][4usize] = c7542;
+            qp.a[60usize + 14usize][5usize] = c7544;
+            qp.a[60usize + 14usize][6usize] = c7546;
+            qp.a[60usize + 14usize][7usize] = c7548;
             self.offset[60usize + 14usize] = c7628;
-            self.qp.a[0usize + 15usize][0usize] = c8081;
-            self.qp.a[0usize + 15usize][1usize] = c8082;
-            self.qp.a[0usize + 15usize][2usize] = c8083;
-            self.qp.a[0usize + 15usize][3usize] = c8084;
-            self.qp.a[0usize + 15usize][4usize] = c8086;
-            self.qp.a[0usize + 15usize][5usize] = c8088;
-            self.qp.a[0usize + 15usize][6usize] = c8090;
-            self.qp.a[0usize + 15usize][7usize] = c8092;
+            qp.a[0usize + 15usize][0usize] = c8081;
+            qp.a[0usize + 15usize][1usize] = c8082;
+            qp.a[0usize + 15usize][2usize] = c8083;
+            qp.a[0usize + 15usize][3usize] = c8084;
+            qp.a[0usize + 15usize][4usize] = c8086;
+            qp.a[0usize + 15usize][5usize] = c8088;
+            qp.a[0usize + 15usize][6usize] = c8090;
+            qp.a[0usize + 15usize][7usize] = c8092;
             self.offset[0usize + 15usize] = c8168;
-            self.qp.a[20usize + 15usize][0usize] = c8081;
-            self.qp.a[20usize + 15usize][1usize] = c8082;
-            self.qp.a[20usize + 15usize][2usize] = c8083;
-            self.qp.a[20usize + 15usize][3usize] = c8084;
-            self.qp.a[20usize + 15usize][4usize] = c8086;
-            self.qp.a[20usize + 15usize][5usize] = c8088;
-            self.qp.a[20usize + 15usize][6usize] = c8090;
-            self.qp.a[20usize + 15usize][7usize] = c8092;
+            qp.a[20usize + 15usize][0usize] = c8081;
+            qp.a[20usize + 15usize][1usize] = c8082;
+            qp.a[20usize + 15usize][2usize] = c8083;
+            qp.a[20usize + 15usize][3usize] = c8084;
+            qp.a[20usize + 15usize][4usize] = c8086;
+            qp.a[20usize + 15usize][5usize] = c8088;
+            qp.a[20usize + 15usize][6usize] = c8090;
+            qp.a[20usize + 15usize][7usize] = c8092;
             self.offset[20usize + 15usize] = c8168;
-            self.qp.a[40usize + 15usize][0usize] = c8093;
-            self.qp.a[40usize + 15usize][1usize] = c8094;
-            self.qp.a[40usize + 15usize][2usize] = c8095;
-            self.qp.a[40usize + 15usize][3usize] = c8096;
-            self.qp.a[40usize + 15usize][4usize] = c8098;
-            self.qp.a[40usize + 15usize][5usize] = c8100;
-            self.qp.a[40usize + 15usize][6usize] = c8102;
-            self.qp.a[40usize + 15usize][7usize] = c8104;
+            qp.a[40usize + 15usize][0usize] = c8093;
+            qp.a[40usize + 15usize][1usize] = c8094;
+            qp.a[40usize + 15usize][2usize] = c8095;
+            qp.a[40usize + 15usize][3usize] = c8096;
+            qp.a[40usize + 15usize][4usize] = c8098;
+            qp.a[40usize + 15usize][5usize] = c8100;
+            qp.a[40usize + 15usize][6usize] = c8102;
+            qp.a[40usize + 15usize][7usize] = c8104;
             self.offset[40usize + 15usize] = c8184;
-            self.qp.a[60usize + 15usize][0usize] = c8093;
-            self.qp.a[60usize + 15usize][1usize] = c8094;
-            self.qp.a[60usize + 15usize][2usize] = c8095;
-            self.qp.a[60usize + 15usize][3usize] = c8096;
-            self.qp.a[60usize + 15usize][4usize] = c8098;
-            self.qp.a[60usize + 15usize][5usize] = c8100;
-            self.qp.a[60usize + 15usize][6usize] = c8102;
-            self.qp.a[60usize + 15usize][7usize] = c8104;
+            qp.a[60usize + 15usize][0usize] = c8093;
+            qp.a[60usize + 15usize][1usize] = c8094;
+            qp.a[60usize + 15usize][2usize] = c8095;
+            qp.a[60usize + 15usize][3usize] = c8096;
+            qp.a[60usize + 15usize][4usize] = c8098;
+            qp.a[60usize + 15usize][5usize] = c8100;
+            qp.a[60usize + 15usize][6usize] = c8102;
+            qp.a[60usize + 15usize][7usize] = c8104;
             self.offset[60usize + 15usize] = c8184;
-            self.qp.a[0usize + 16usize][0usize] = c8637;
-            self.qp.a[0usize + 16usize][1usize] = c8638;
-            self.qp.a[0usize + 16usize][2usize] = c8639;
-            self.qp.a[0usize + 16usize][3usize] = c8640;
-            self.qp.a[0usize + 16usize][4usize] = c8642;
-            self.qp.a[0usize + 16usize][5usize] = c8644;
-            self.qp.a[0usize + 16usize][6usize] = c8646;
-            self.qp.a[0usize + 16usize][7usize] = c8648;
+            qp.a[0usize + 16usize][0usize] = c8637;
+            qp.a[0usize + 16usize][1usize] = c8638;
+            qp.a[0usize + 16usize][2usize] = c8639;
+            qp.a[0usize + 16usize][3usize] = c8640;
+            qp.a[0usize + 16usize][4usize] = c8642;
+            qp.a[0usize + 16usize][5usize] = c8644;
+            qp.a[0usize + 16usize][6usize] = c8646;
+            qp.a[0usize + 16usize][7usize] = c8648;
             self.offset[0usize + 16usize] = c8724;
-            self.qp.a[20usize + 16usize][0usize] = c8637;
-            self.qp.a[20usize + 16usize][1usize] = c8638;
-            self.qp.a[20usize + 16usize][2usize] = c8639;
-            self.qp.a[20usize + 16usize][3usize] = c8640;
-            self.qp.a[20usize + 16usize][4usize] = c8642;
-            self.qp.a[20usize + 16usize][5usize] = c8644;
-            self.qp.a[20usize + 16usize][6usize] = c8646;
-            self.qp.a[20usize + 16usize][7usize] = c8648;
+            qp.a[20usize + 16usize][0usize] = c8637;
+            qp.a[20usize + 16usize][1usize] = c8638;
+            qp.a[20usize + 16usize][2usize] = c8639;
+            qp.a[20usize + 16usize][3usize] = c8640;
+            qp.a[20usize + 16usize][4usize] = c8642;
+            qp.a[20usize + 16usize][5usize] = c8644;
+            qp.a[20usize + 16usize][6usize] = c8646;
+            qp.a[20usize + 16usize][7usize] = c8648;
             self.offset[20usize + 16usize] = c8724;
-            self.qp.a[40usize + 16usize][0usize] = c8649;
-            self.qp.a[40usize + 16usize][1usize] = c8650;
-            self.qp.a[40usize + 16usize][2usize] = c8651;
-            self.qp.a[40usize + 16usize][3usize] = c8652;
-            self.qp.a[40usize + 16usize][4usize] = c8654;
-            self.qp.a[40usize + 16usize][5usize] = c8656;
-            self.qp.a[40usize + 16usize][6usize] = c8658;
-            self.qp.a[40usize + 16usize][7usize] = c8660;
+            qp.a[40usize + 16usize][0usize] = c8649;
+            qp.a[40usize + 16usize][1usize] = c8650;
+            qp.a[40usize + 16usize][2usize] = c8651;
+            qp.a[40usize + 16usize][3usize] = c8652;
+            qp.a[40usize + 16usize][4usize] = c8654;
+            qp.a[40usize + 16usize][5usize] = c8656;
+            qp.a[40usize + 16usize][6usize] = c8658;
+            qp.a[40usize + 16usize][7usize] = c8660;
             self.offset[40usize + 16usize] = c8740;
-            self.qp.a[60usize + 16usize][0usize] = c8649;
-            self.qp.a[60usize + 16usize][1usize] = c8650;
-            self.qp.a[60usize + 16usize][2usize] = c8651;
-            self.qp.a[60usize + 16usize][3usize] = c8652;
-            self.qp.a[60usize + 16usize][4usize] = c8654;
-            self.qp.a[60usize + 16usize][5usize] = c8656;
-            self.qp.a[60usize + 16usize][6usize] = c8658;
-            self.qp.a[60usize + 16usize][7usize] = c8660;
+            qp.a[60usize + 16usize][0usize] = c8649;
+            qp.a[60usize + 16usize][1usize] = c8650;
+            qp.a[60usize + 16usize][2usize] = c8651;
+            qp.a[60usize + 16usize][3usize] = c8652;
+            qp.a[60usize + 16usize][4usize] = c8654;
+            qp.a[60usize + 16usize][5usize] = c8656;
+            qp.a[60usize + 16usize][6usize] = c8658;
+            qp.a[60usize + 16usize][7usize] = c8660;
             self.offset[60usize + 16usize] = c8740;
-            self.qp.a[0usize + 17usize][0usize] = c9193;
-            self.qp.a[0usize + 17usize][1usize] = c9194;
-            self.qp.a[0usize + 17usize][2usize] = c9195;
-            self.qp.a[0usize + 17usize][3usize] = c9196;
-            self.qp.a[0usize + 17usize][4usize] = c9198;
-            self.qp.a[0usize + 17usize][5usize] = c9200;
-            self.qp.a[0usize + 17usize][6usize] = c9202;
-            self.qp.a[0usize + 17usize][7usize] = c9204;
+            qp.a[0usize + 17usize][0usize] = c9193;
+            qp.a[0usize + 17usize][1usize] = c9194;
+            qp.a[0usize + 17usize][2usize] = c9195;
+            qp.a[0usize + 17usize][3usize] = c9196;
+            qp.a[0usize + 17usize][4usize] = c9198;
+            qp.a[0usize + 17usize][5usize] = c9200;
+            qp.a[0usize + 17usize][6usize] = c9202;
+            qp.a[0usize + 17usize][7usize] = c9204;
             self.offset[0usize + 17usize] = c9280;
-            self.qp.a[20usize + 17usize][0usize] = c9193;
-            self.qp.a[20usize + 17usize][1usize] = c9194;
-            self.qp.a[20usize + 17usize][2usize] = c9195;
-            self.qp.a[20usize + 17usize][3usize] = c9196;
-            self.qp.a[20usize + 17usize][4usize] = c9198;
-            self.qp.a[20usize + 17usize][5usize] = c9200;
-            self.qp.a[20usize + 17usize][6usize] = c9202;
-            self.qp.a[20usize + 17usize][7usize] = c9204;
+            qp.a[20usize + 17usize][0usize] = c9193;
+            qp.a[20usize + 17usize][1usize] = c9194;
+            qp.a[20usize + 17usize][2usize] = c9195;
+            qp.a[20usize + 17usize][3usize] = c9196;
+            qp.a[20usize + 17usize][4usize] = c9198;
+            qp.a[20usize + 17usize][5usize] = c9200;
+            qp.a[20usize + 17usize][6usize] = c9202;
+            qp.a[20usize + 17usize][7usize] = c9204;
             self.offset[20usize + 17usize] = c9280;
-            self.qp.a[40usize + 17usize][0usize] = c9205;
-            self.qp.a[40usize + 17usize][1usize] = c9206;
-            self.qp.a[40usize + 17usize][2usize] = c9207;
-            self.qp.a[40usize + 17usize][3usize] = c9208;
-            self.qp.a[40usize + 17usize][4usize] = c9210;
-            self.qp.a[40usize + 17usize][5usize] = c9212;
-            self.qp.a[40usize + 17usize][6usize] = c9214;
-            self.qp.a[40usize + 17usize][7usize] = c9216;
+            qp.a[40usize + 17usize][0usize] = c9205;
+            qp.a[40usize + 17usize][1usize] = c9206;
+            qp.a[40usize + 17usize][2usize] = c9207;
+            qp.a[40usize + 17usize][3usize] = c9208;
+            qp.a[40usize + 17usize][4usize] = c9210;
+            qp.a[40usize + 17usize][5usize] = c9212;
+            qp.a[40usize + 17usize][6usize] = c9214;
+            qp.a[40usize + 17usize][7usize] = c9216;
             self.offset[40usize + 17usize] = c9296;
-            self.qp.a[60usize + 17usize][0usize] = c9205;
-            self.qp.a[60usize + 17usize][1usize] = c9206;
-            self.qp.a[60usize + 17usize][2usize] = c9207;
-            self.qp.a[60usize + 17usize][3usize] = c9208;
-            self.qp.a[60usize + 17usize][4usize] = c9210;
-            self.qp.a[60usize + 17usize][5usize] = c9212;
-            self.qp.a[60usize + 17usize][6usize] = c9214;
-            self.qp.a[60usize + 17usize][7usize] = c9216;
+            qp.a[60usize + 17usize][0usize] = c9205;
+            qp.a[60usize + 17usize][1usize] = c9206;
+            qp.a[60usize + 17usize][2usize] = c9207;
+            qp.a[60usize + 17usize][3usize] = c9208;
+            qp.a[60usize + 17usize][4usize] = c9210;
+            qp.a[60usize + 17usize][5usize] = c9212;
+            qp.a[60usize + 17usize][6usize] = c9214;
+            qp.a[60usize + 17usize][7usize] = c9216;
             self.offset[60usize + 17usize] = c9296;
-            self.qp.a[0usize + 18usize][0usize] = c9749;
-            self.qp.a[0usize + 18usize][1usize] = c9750;
-            self.qp.a[0usize + 18usize][2usize] = c9751;
-            self.qp.a[0usize + 18usize][3usize] = c9752;
-            self.qp.a[0usize + 18usize][4usize] = c9754;
-            self.qp.a[0usize + 18usize][5usize] = c9756;
-            self.qp.a[0usize + 18usize][6usize] = c9758;
-            self.qp.a[0usize + 18usize][7usize] = c9760;
+            qp.a[0usize + 18usize][0usize] = c9749;
+            qp.a[0usize + 18usize][1usize] = c9750;
+            qp.a[0usize + 18usize][2usize] = c9751;
+            qp.a[0usize + 18usize][3usize] = c9752;
+            qp.a[0usize + 18usize][4usize] = c9754;
+            qp.a[0usize + 18usize][5usize] = c9756;
+            qp.a[0usize + 18usize][6usize] = c9758;
+            qp.a[0usize + 18usize][7usize] = c9760;
             self.offset[0usize + 18usize] = c9836;
-            self.qp.a[20usize + 18usize][0usize] = c9749;
-            self.qp.a[20usize + 18usize][1usize] = c9750;
-            self.qp.a[20usize + 18usize][2usize] = c9751;
-            self.qp.a[20usize + 18usize][3usize] = c9752;
-            self.qp.a[20usize + 18usize][4usize] = c9754;
-            self.qp.a[20usize + 18usize][5usize] = c9756;
-            self.qp.a[20usize + 18usize][6usize] = c9758;
-            self.qp.a[20usize + 18usize][7usize] = c9760;
+            qp.a[20usize + 18usize][0usize] = c9749;
+            qp.a[20usize + 18usize][1usize] = c9750;
+            qp.a[20usize + 18usize][2usize] = c9751;
+            qp.a[20usize + 18usize][3usize] = c9752;
+            qp.a[20usize + 18usize][4usize] = c9754;
+            qp.a[20usize + 18usize][5usize] = c9756;
+            qp.a[20usize + 18usize][6usize] = c9758;
+            qp.a[20usize + 18usize][7usize] = c9760;
             self.offset[20usize + 18usize] = c9836;
-            self.qp.a[40usize + 18usize][0usize] = c9761;
-            self.qp.a[40usize + 18usize][1usize] = c9762;
-            self.qp.a[40usize + 18usize][2usize] = c9763;
-            self.qp.a[40usize + 18usize][3usize] = c9764;
-            self.qp.a[40usize + 18usize][4usize] = c9766;
-            self.qp.a[40usize + 18usize][5usize] = c9768;
-            self.qp.a[40usize + 18usize][6usize] = c9770;
-            self.qp.a[40usize + 18usize][7usize] = c9772;
+            qp.a[40usize + 18usize][0usize] = c9761;
+            qp.a[40usize + 18usize][1usize] = c9762;
+            qp.a[40usize + 18usize][2usize] = c9763;
+            qp.a[40usize + 18usize][3usize] = c9764;
+            qp.a[40usize + 18usize][4usize] = c9766;
+            qp.a[40usize + 18usize][5usize] = c9768;
+            qp.a[40usize + 18usize][6usize] = c9770;
+            qp.a[40usize + 18usize][7usize] = c9772;
             self.offset[40usize + 18usize] = c9852;
-            self.qp.a[60usize + 18usize][0usize] = c9761;
-            self.qp.a[60usize + 18usize][1usize] = c9762;
-            self.qp.a[60usize + 18usize][2usize] = c9763;
-            self.qp.a[60usize + 18usize][3usize] = c9764;
-            self.qp.a[60usize + 18usize][4usize] = c9766;
-            self.qp.a[60usize + 18usize][5usize] = c9768;
-            self.qp.a[60usize + 18usize][6usize] = c9770;
-            self.qp.a[60usize + 18usize][7usize] = c9772;
+            qp.a[60usize + 18usize][0usize] = c9761;
+            qp.a[60usize + 18usize][1usize] = c9762;
+            qp.a[60usize + 18usize][2usize] = c9763;
+            qp.a[60usize + 18usize][3usize] = c9764;
+            qp.a[60usize + 18usize][4usize] = c9766;
+            qp.a[60usize + 18usize][5usize] = c9768;
+            qp.a[60usize + 18usize][6usize] = c9770;
+            qp.a[60usize + 18usize][7usize] = c9772;
             self.offset[60usize + 18usize] = c9852;
-            self.qp.a[0usize + 19usize][0usize] = c10305;
-            self.qp.a[0usize + 19usize][1usize] = c10306;
-            self.qp.a[0usize + 19usize][2usize] = c10307;
-            self.qp.a[0usize + 19usize][3usize] = c10308;
-            self.qp.a[0usize + 19usize][4usize] = c10310;
-            self.qp.a[0usize + 19usize][5usize] = c10312;
-            self.qp.a[0usize + 19usize][6usize] = c10314;
-            self.qp.a[0usize + 19usize][7usize] = c10316;
+            qp.a[0usize + 19usize][0usize] = c10305;
+            qp.a[0usize + 19usize][1usize] = c10306;
+            qp.a[0usize + 19usize][2usize] = c10307;
+            qp.a[0usize + 19usize][3usize] = c10308;
+            qp.a[0usize + 19usize][4usize] = c10310;
+            qp.a[0usize + 19usize][5usize] = c10312;
+            qp.a[0usize + 19usize][6usize] = c10314;
+            qp.a[0usize + 19usize][7usize] = c10316;
             self.offset[0usize + 19usize] = c10392;
-            self.qp.a[20usize + 19usize][0usize] = c10305;
-            self.qp.a[20usize + 19usize][1usize] = c10306;
-            self.qp.a[20usize + 19usize][2usize] = c10307;
-            self.qp.a[20usize + 19usize][3usize] = c10308;
-            self.qp.a[20usize + 19usize][4usize] = c10310;
-            self.qp.a[20usize + 19usize][5usize] = c10312;
-            self.qp.a[20usize + 19usize][6usize] = c10314;
-            self.qp.a[20usize + 19usize][7usize] = c10316;
+            qp.a[20usize + 19usize][0usize] = c10305;
+            qp.a[20usize + 19usize][1usize] = c10306;
+            qp.a[20usize + 19usize][2usize] = c10307;
+            qp.a[20usize + 19usize][3usize] = c10308;
+            qp.a[20usize + 19usize][4usize] = c10310;
+            qp.a[20usize + 19usize][5usize] = c10312;
+            qp.a[20usize + 19usize][6usize] = c10314;
+            qp.a[20usize + 19usize][7usize] = c10316;
             self.offset[20usize + 19usize] = c10392;
-            self.qp.a[40usize + 19usize][0usize] = c10317;
-            self.qp.a[40usize + 19usize][1usize] = c10318;
-            self.qp.a[40usize + 19usize][2usize] = c10319;
-            self.qp.a[40usize + 19usize][3usize] = c10320;
-            self.qp.a[40usize + 19usize][4usize] = c10322;
-            self.qp.a[40usize + 19usize][5usize] = c10324;
-            self.qp.a[40usize + 19usize][6usize] = c10326;
-            self.qp.a[40usize + 19usize][7usize] = c10328;
+            qp.a[40usize + 19usize][0usize] = c10317;
+            qp.a[40usize + 19usize][1usize] = c10318;
+            qp.a[40usize + 19usize][2usize] = c10319;
+            qp.a[40usize + 19usize][3usize] = c10320;
+            qp.a[40usize + 19usize][4usize] = c10322;
+            qp.a[40usize + 19usize][5usize] = c10324;
+            qp.a[40usize + 19usize][6usize] = c10326;
+            qp.a[40usize + 19usize][7usize] = c10328;
             self.offset[40usize + 19usize] = c10408;
-            self.qp.a[60usize + 19usize][0usize] = c10317;
-            self.qp.a[60usize + 19usize][1usize] = c10318;
-            self.qp.a[60usize + 19usize][2usize] = c10319;
-            self.qp.a[60usize + 19usize][3usize] = c10320;
-            self.qp.a[60usize + 19usize][4usize] = c10322;
-            self.qp.a[60usize + 19usize][5usize] = c10324;
-            self.qp.a[60usize + 19usize][6usize] = c10326;
-            self.qp.a[60usize + 19usize][7usize] = c10328;
+            qp.a[60usize + 19usize][0usize] = c10317;
+            qp.a[60usize + 19usize][1usize] = c10318;
+            qp.a[60usize + 19usize][2usize] = c10319;
+            qp.a[60usize + 19usize][3usize] = c10320;
+            qp.a[60usize + 19usize][4usize] = c10322;
+            qp.a[60usize + 19usize][5usize] = c10324;
+            qp.a[60usize + 19usize][6usize] = c10326;
+            qp.a[60usize + 19usize][7usize] = c10328;
             self.offset[60usize + 19usize] = c10408;
         }
-        for a in 0..8usize {
-            let mut s = <T as ::mpc_runtime::Real>::ZERO;
-            for b in 0..8usize {
-                s += self.qp.h[a][b] * self.ubar[b];
-            }
-            self.qp.g[a] -= s;
-        }
-        let mut lo = [-<T as ::mpc_runtime::Real>::INFINITY; 4usize];
-        let mut hi = [<T as ::mpc_runtime::Real>::INFINITY; 4usize];
-        lo[0usize] = ::mpc_runtime::Real::max(
-            lo[0usize],
+    }
+    fn bounds(
+        &self,
+        qp: &mut ::mpc_runtime::qp::QpProblem<T, 88usize, 82usize>,
+        reference: &AsrTrackerUnrolledReference<T>,
+        params: &AsrTrackerUnrolledParams<T>,
+    ) {
+        let p = params.scalars();
+        let uprev = reference.previous_input.to_array();
+        let lo: [T; 4usize] = [
             <T as ::mpc_runtime::Scalar>::constant(-3.0),
-        );
-        hi[0usize] = ::mpc_runtime::Real::min(
-            hi[0usize],
-            <T as ::mpc_runtime::Scalar>::constant(3.0),
-        );
-        lo[1usize] = ::mpc_runtime::Real::max(
-            lo[1usize],
             <T as ::mpc_runtime::Scalar>::constant(-3.0),
-        );
-        hi[1usize] = ::mpc_runtime::Real::min(
-            hi[1usize],
-            <T as ::mpc_runtime::Scalar>::constant(3.0),
-        );
-        lo[2usize] = ::mpc_runtime::Real::max(
-            lo[2usize],
             <T as ::mpc_runtime::Scalar>::constant(-3.0),
-        );
-        hi[2usize] = ::mpc_runtime::Real::min(
-            hi[2usize],
-            <T as ::mpc_runtime::Scalar>::constant(3.0),
-        );
-        lo[3usize] = ::mpc_runtime::Real::max(
-            lo[3usize],
             <T as ::mpc_runtime::Scalar>::constant(-3.0),
-        );
-        hi[3usize] = ::mpc_runtime::Real::min(
-            hi[3usize],
+        ];
+        let hi: [T; 4usize] = [
             <T as ::mpc_runtime::Scalar>::constant(3.0),
-        );
+            <T as ::mpc_runtime::Scalar>::constant(3.0),
+            <T as ::mpc_runtime::Scalar>::constant(3.0),
+            <T as ::mpc_runtime::Scalar>::constant(3.0),
+        ];
         for j in 0..2usize {
             for i in 0..4usize {
-                self.qp.lb[j * 4usize + i] = lo[i];
-                self.qp.ub[j * 4usize + i] = hi[i];
+                qp.lb[j * 4usize + i] = lo[i];
+                qp.ub[j * 4usize + i] = hi[i];
             }
         }
-        self.qp.lb[0usize] = ::mpc_runtime::Real::max(
-            self.qp.lb[0usize],
+        qp.lb[0usize] = ::mpc_runtime::Real::max(
+            qp.lb[0usize],
             uprev[0usize] + <T as ::mpc_runtime::Scalar>::constant(-0.5),
         );
         for j in 1..2usize {
-            self.qp.lba[80usize + (j - 1) * 2usize + 0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            qp.lba[80usize + (j - 1) * 2usize + 0usize] = <T as ::mpc_runtime::Scalar>::constant(
                 -0.5,
             );
         }
-        self.qp.ub[0usize] = ::mpc_runtime::Real::min(
-            self.qp.ub[0usize],
+        qp.ub[0usize] = ::mpc_runtime::Real::min(
+            qp.ub[0usize],
             uprev[0usize] + <T as ::mpc_runtime::Scalar>::constant(0.5),
         );
         for j in 1..2usize {
-            self.qp.uba[80usize + (j - 1) * 2usize + 0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            qp.uba[80usize + (j - 1) * 2usize + 0usize] = <T as ::mpc_runtime::Scalar>::constant(
                 0.5,
             );
         }
-        self.qp.lb[1usize] = ::mpc_runtime::Real::max(
-            self.qp.lb[1usize],
+        qp.lb[1usize] = ::mpc_runtime::Real::max(
+            qp.lb[1usize],
             uprev[1usize] + <T as ::mpc_runtime::Scalar>::constant(-0.5),
         );
         for j in 1..2usize {
-            self.qp.lba[80usize + (j - 1) * 2usize + 1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            qp.lba[80usize + (j - 1) * 2usize + 1usize] = <T as ::mpc_runtime::Scalar>::constant(
                 -0.5,
             );
         }
-        self.qp.ub[1usize] = ::mpc_runtime::Real::min(
-            self.qp.ub[1usize],
+        qp.ub[1usize] = ::mpc_runtime::Real::min(
+            qp.ub[1usize],
             uprev[1usize] + <T as ::mpc_runtime::Scalar>::constant(0.5),
         );
         for j in 1..2usize {
-            self.qp.uba[80usize + (j - 1) * 2usize + 1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            qp.uba[80usize + (j - 1) * 2usize + 1usize] = <T as ::mpc_runtime::Scalar>::constant(
                 0.5,
             );
         }
         for k in 0..20usize {
             let r = 0usize + k;
-            self.qp.lba[r] = -p[0usize] - self.offset[r];
+            qp.lba[r] = -p[0usize] - self.offset[r];
         }
         for k in 0..20usize {
             let r = 20usize + k;
-            self.qp.uba[r] = p[0usize] - self.offset[r];
+            qp.uba[r] = p[0usize] - self.offset[r];
         }
         for k in 0..20usize {
             let r = 40usize + k;
-            self.qp.lba[r] = <T as ::mpc_runtime::Scalar>::constant(-2.0)
-                - self.offset[r];
+            qp.lba[r] = <T as ::mpc_runtime::Scalar>::constant(-2.0) - self.offset[r];
         }
         for k in 0..20usize {
             let r = 60usize + k;
-            self.qp.uba[r] = <T as ::mpc_runtime::Scalar>::constant(2.0)
-                - self.offset[r];
+            qp.uba[r] = <T as ::mpc_runtime::Scalar>::constant(2.0) - self.offset[r];
         }
-        Ok(cost)
     }
-    /// The QP's point for the nominal moves: the moves and the smallest slacks that
-    /// hold the soft rows (the violations).
-    fn nominal_point(&self) -> [T; 88usize] {
-        let mut z = [<T as ::mpc_runtime::Real>::ZERO; 88usize];
-        z[..8usize].copy_from_slice(&self.ubar);
-        for r in 0..80usize {
-            let mut v = <T as ::mpc_runtime::Real>::ZERO;
-            for c in 0..8usize {
-                v += self.qp.a[r][c] * self.ubar[c];
-            }
-            let s = if ::mpc_runtime::Real::is_finite(self.qp.uba[r]) {
-                v - self.qp.uba[r]
-            } else {
-                self.qp.lba[r] - v
-            };
-            z[8usize + r] = ::mpc_runtime::Real::max(
-                s,
-                <T as ::mpc_runtime::Real>::ZERO,
-            );
-        }
-        z
-    }
-    /// The scaled KKT residual of the current linearisation's point (`nominal_point`)
-    /// with the multipliers `y_bounds`, `y_rows` (convention `Hz + g + y_b + A'y_r
-    /// = 0`): stationarity and complementarity over `max(1, |grad|)`, and the
-    /// violation of the increment rows. The QP models the objective exactly to first
-    /// order, so this is the problem's own KKT residual.
-    #[allow(clippy::all)]
-    fn kkt_residual(
-        &self,
-        z: &[T; 88usize],
-        y_bounds: &[T; 88usize],
-        y_rows: &[T; 82usize],
-    ) -> T {
-        let hz = self.qp.hessian_times(z);
-        let grad: [T; 88usize] = ::core::array::from_fn(|i| hz[i] + self.qp.g[i]);
-        self.kkt_residual_with(&grad, z, y_bounds, y_rows)
-    }
-    /// [`Self::kkt_residual`] with the objective's gradient `grad` at `z` given.
-    #[allow(clippy::all)]
-    fn kkt_residual_with(
-        &self,
-        grad: &[T; 88usize],
-        z: &[T; 88usize],
-        y_bounds: &[T; 88usize],
-        y_rows: &[T; 82usize],
-    ) -> T {
-        let mut grad_norm = <T as ::mpc_runtime::Real>::ONE;
-        let mut stat = <T as ::mpc_runtime::Real>::ZERO;
-        let mut compl = <T as ::mpc_runtime::Real>::ZERO;
-        let mut primal = <T as ::mpc_runtime::Real>::ZERO;
-        let mut residual: [T; 88usize] = ::core::array::from_fn(|i| {
-            grad[i] + y_bounds[i]
-        });
-        self.qp.add_rows_transpose_times(y_rows, &mut residual);
-        for i in 0..88usize {
-            let gi = grad[i];
-            grad_norm = ::mpc_runtime::Real::max(
-                grad_norm,
-                ::mpc_runtime::Real::abs(gi),
-            );
-            stat = ::mpc_runtime::Real::max(stat, ::mpc_runtime::Real::abs(residual[i]));
-            let (lb, ub, y) = (self.qp.lb[i], self.qp.ub[i], y_bounds[i]);
-            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(ub)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    y
-                        * ::mpc_runtime::Real::max(
-                            ub - z[i],
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lb)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    -y
-                        * ::mpc_runtime::Real::max(
-                            z[i] - lb,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            primal = ::mpc_runtime::Real::max(
-                primal,
-                ::mpc_runtime::Real::max(lb - z[i], z[i] - ub),
-            );
-        }
-        let values = self.qp.rows_times(z);
-        for r in 0..82usize {
-            let (lo, hi, y, v) = (self.qp.lba[r], self.qp.uba[r], y_rows[r], values[r]);
-            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(hi)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    y
-                        * ::mpc_runtime::Real::max(
-                            hi - v,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lo)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    -y
-                        * ::mpc_runtime::Real::max(
-                            v - lo,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-        }
-        for r in 80usize..82usize {
-            let (lo, hi, v) = (self.qp.lba[r], self.qp.uba[r], values[r]);
-            primal = ::mpc_runtime::Real::max(
-                primal,
-                ::mpc_runtime::Real::max(lo - v, v - hi),
-            );
-        }
-        ::mpc_runtime::Real::max(
-            ::mpc_runtime::Real::max(stat, compl) / grad_norm,
-            primal,
-        )
-    }
-    /// The objective of `moves` from `state`: the cost of the declared problem with
-    /// the model simulated, the soft bounds' slacks at their smallest (the
-    /// violations), and the penalties summed over their arrays' entries.
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    pub fn objective(
-        state: &AsrTrackerUnrolledState<T>,
-        moves: &[[T; 4usize]; 2usize],
-        reference: &AsrTrackerUnrolledReference<T>,
-        params: &AsrTrackerUnrolledParams<T>,
-    ) -> T {
-        Self::predict(state, moves, reference, params).0
-    }
-    /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
-    /// that `objective` alone stores none).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    #[inline(always)]
-    fn predict(
-        state: &AsrTrackerUnrolledState<T>,
-        moves: &[[T; 4usize]; 2usize],
-        reference: &AsrTrackerUnrolledReference<T>,
-        params: &AsrTrackerUnrolledParams<T>,
-    ) -> (T, [[T; 5usize]; 20usize]) {
+    fn increment_limits(params: &AsrTrackerUnrolledParams<T>) -> [(T, T); 4usize] {
         let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut x = state.to_array();
-        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 20usize];
-        for k in 0..20usize {
-            x = AsrTrackerUnrolled::step(&x, &moves[k.min(1usize)], &p);
-            states[k] = x;
-            let obs = AsrTrackerUnrolled::observed(&x, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
-            let e = obs[2usize] - reference.track[k][2usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
-            let v = -p[0usize] - obs[3usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
-            }
-            let v = obs[3usize] - p[0usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
-            }
-            let v = <T as ::mpc_runtime::Scalar>::constant(-2.0) - obs[4usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
-            }
-            let v = obs[4usize] - <T as ::mpc_runtime::Scalar>::constant(2.0);
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
-            }
-            if k + 1 == 20usize {}
-        }
-        for j in 0..2usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
-        }
-        for j in 0..2usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
-        }
-        for j in 0..2usize {
-            let e = moves[j][2usize] - uref[2usize];
-            let d = moves[j][2usize]
-                - if j == 0 { uprev[2usize] } else { moves[j - 1][2usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
-        }
-        for j in 0..2usize {
-            let e = moves[j][3usize] - uref[3usize];
-            let d = moves[j][3usize]
-                - if j == 0 { uprev[3usize] } else { moves[j - 1][3usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
-        }
-        (cost, states)
+        let (lo, hi): ([T; 4usize], [T; 4usize]) = (
+            [
+                <T as ::mpc_runtime::Scalar>::constant(-0.5),
+                <T as ::mpc_runtime::Scalar>::constant(-0.5),
+                -<T as ::mpc_runtime::Real>::INFINITY,
+                -<T as ::mpc_runtime::Real>::INFINITY,
+            ],
+            [
+                <T as ::mpc_runtime::Scalar>::constant(0.5),
+                <T as ::mpc_runtime::Scalar>::constant(0.5),
+                <T as ::mpc_runtime::Real>::INFINITY,
+                <T as ::mpc_runtime::Real>::INFINITY,
+            ],
+        );
+        ::core::array::from_fn(|i| (lo[i], hi[i]))
     }
-    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
-    /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack), by the adjoint: one pass simulating `moves` with
-    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
-    /// gradient back. Overwrites the controller's linearisation (not its moves).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    pub fn objective_gradient(
-        &mut self,
-        state: &AsrTrackerUnrolledState<T>,
-        moves: &[[T; 4usize]; 2usize],
-        reference: &AsrTrackerUnrolledReference<T>,
-        params: &AsrTrackerUnrolledParams<T>,
-    ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
-        Self::check(state, reference, params)?;
-        self.value_and_gradient(state, moves, reference, params).map(|(_, g)| g)
-    }
-    /// [`Self::objective`] and [`Self::objective_gradient`] in one pass (the
-    /// arguments checked by the caller).
-    #[allow(clippy::all, unused_variables, unused_mut)]
     fn value_and_gradient(
         &mut self,
-        state: &AsrTrackerUnrolledState<T>,
         moves: &[[T; 4usize]; 2usize],
+        state: &AsrTrackerUnrolledState<T>,
         reference: &AsrTrackerUnrolledReference<T>,
         params: &AsrTrackerUnrolledParams<T>,
-    ) -> Result<(T, [T; 8usize]), ::mpc_runtime::mpc::SolveError> {
+    ) -> Result<(T, [[T; 4usize]; 2usize]), ::mpc_runtime::mpc::SolveError> {
         let finite = |v: &[T]| {
             v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
         };
@@ -22545,7 +21988,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
                     += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
                         + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
             }
-            if k + 1 == 20usize {}
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
             self.obs[k] = obs;
@@ -22597,7 +22039,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
                         * (<T as ::mpc_runtime::Scalar>::constant(1000.0)
                             + <T as ::mpc_runtime::Scalar>::constant(20.0) * v);
             }
-            if k + 1 == 20usize {}
             let c: [[T; 5usize]; 5usize] = [
                 [
                     <T as ::mpc_runtime::Scalar>::constant(1.0),
@@ -22810,203 +22251,229 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
-        Ok((cost, grad))
+        Ok((
+            cost,
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 4usize + i])),
+        ))
+    }
+    #[inline(always)]
+    fn predict(
+        moves: &[[T; 4usize]; 2usize],
+        state: &AsrTrackerUnrolledState<T>,
+        reference: &AsrTrackerUnrolledReference<T>,
+        params: &AsrTrackerUnrolledParams<T>,
+    ) -> (T, [[T; 5usize]; 20usize]) {
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut x = state.to_array();
+        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 20usize];
+        for k in 0..20usize {
+            x = AsrTrackerUnrolled::step(&x, &moves[k.min(1usize)], &p);
+            states[k] = x;
+            let obs = AsrTrackerUnrolled::observed(&x, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
+            let e = obs[1usize] - reference.track[k][1usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
+            let e = obs[2usize] - reference.track[k][2usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            let v = -p[0usize] - obs[3usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+            }
+            let v = obs[3usize] - p[0usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+            }
+            let v = <T as ::mpc_runtime::Scalar>::constant(-2.0) - obs[4usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+            }
+            let v = obs[4usize] - <T as ::mpc_runtime::Scalar>::constant(2.0);
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+            }
+        }
+        for j in 0..2usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+        }
+        for j in 0..2usize {
+            let e = moves[j][1usize] - uref[1usize];
+            let d = moves[j][1usize]
+                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+        }
+        for j in 0..2usize {
+            let e = moves[j][2usize] - uref[2usize];
+            let d = moves[j][2usize]
+                - if j == 0 { uprev[2usize] } else { moves[j - 1][2usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+        }
+        for j in 0..2usize {
+            let e = moves[j][3usize] - uref[3usize];
+            let d = moves[j][3usize]
+                - if j == 0 { uprev[3usize] } else { moves[j - 1][3usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+        }
+        (cost, states)
+    }
+    fn states(&self) -> [[T; 5usize]; 20usize] {
+        ::core::array::from_fn(|k| self.xbar[k + 1])
+    }
+}
+impl AsrTrackerUnrolled {
+    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+    /// derivatives, condensing), counted in the macro (a penalty over an array for
+    /// one entry).
+    pub const GENERATED_OPERATIONS: usize = 58108usize;
+    /// Arithmetic operations of one adjoint gradient with the objective (the
+    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+    pub const GRADIENT_OPERATIONS: usize = 52044usize;
+    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+    pub const OBJECTIVE_OPERATIONS: usize = 11688usize;
+    /// Whether the condensing code is unrolled over the stages (else a loop).
+    pub const UNROLLED: bool = true;
+}
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for AsrTrackerUnrolled<T> {
+    fn default() -> Self {
+        Self {
+            solver: ::mpc_runtime::__private::Solver::new(
+                AsrTrackerUnrolledKernels::default(),
+            ),
+        }
+    }
+}
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
+    /// Forgets the previous solution: the next solve starts cold, from zero moves.
+    pub fn reset(&mut self) {
+        self.solver.reset();
+    }
+    /// The moves of the last successful solve.
+    pub fn moves(&self) -> [AsrTrackerUnrolledInput<T>; 2usize] {
+        self.solver.moves().map(AsrTrackerUnrolledInput::from_array)
+    }
+    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+    pub fn start_moves(&self) -> [AsrTrackerUnrolledInput<T>; 2usize] {
+        self.solver.start_moves().map(AsrTrackerUnrolledInput::from_array)
+    }
+    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+    pub fn set_moves(&mut self, moves: &[AsrTrackerUnrolledInput<T>; 2usize]) {
+        self.solver.set_start(moves.map(|m| m.to_array()));
+    }
+    /// The QP of the last linearisation (the tests compare it with the witness's); after
+    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 88usize, 82usize> {
+        self.solver.qp()
+    }
+    /// The QP a solve would build at `moves`: the model linearised and condensed along
+    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+    /// at the iterate before its answer when it stopped on the gradient alone).
+    /// Changes the linearisation, not the moves or the warm start.
+    pub fn qp_at(
+        &mut self,
+        state: &AsrTrackerUnrolledState<T>,
+        moves: &[[T; 4usize]; 2usize],
+        reference: &AsrTrackerUnrolledReference<T>,
+        params: &AsrTrackerUnrolledParams<T>,
+    ) -> Result<
+        &::mpc_runtime::qp::QpProblem<T, 88usize, 82usize>,
+        ::mpc_runtime::mpc::SolveError,
+    > {
+        self.solver.qp_at(moves, state, reference, params)
+    }
+    /// The objective of `moves` from `state`: the cost of the declared problem with
+    /// the model simulated, the soft bounds' slacks at their smallest (the
+    /// violations), and the penalties summed over their arrays' entries.
+    pub fn objective(
+        state: &AsrTrackerUnrolledState<T>,
+        moves: &[[T; 4usize]; 2usize],
+        reference: &AsrTrackerUnrolledReference<T>,
+        params: &AsrTrackerUnrolledParams<T>,
+    ) -> T {
+        <AsrTrackerUnrolledKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            4usize,
+            2usize,
+            88usize,
+            82usize,
+        >>::predict(moves, state, reference, params)
+            .0
+    }
+    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+    /// where the objective is differentiable (a soft bound exactly at its limit takes
+    /// the side without its slack), by the adjoint: one pass simulating `moves` with
+    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+    /// gradient back. Overwrites the controller's linearisation (not its moves).
+    pub fn objective_gradient(
+        &mut self,
+        state: &AsrTrackerUnrolledState<T>,
+        moves: &[[T; 4usize]; 2usize],
+        reference: &AsrTrackerUnrolledReference<T>,
+        params: &AsrTrackerUnrolledParams<T>,
+    ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
+        <AsrTrackerUnrolledKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            4usize,
+            2usize,
+            88usize,
+            82usize,
+        >>::check(state, reference, params)?;
+        let (_, grad) = <AsrTrackerUnrolledKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            4usize,
+            2usize,
+            88usize,
+            82usize,
+        >>::value_and_gradient(
+            &mut self.solver.kernels,
+            moves,
+            state,
+            reference,
+            params,
+        )?;
+        Ok(::core::array::from_fn(|c| grad[c / 4usize][c % 4usize]))
     }
     ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    #[allow(clippy::all, unused_variables, unused_mut)]
     pub fn solve(
         &mut self,
         state: &AsrTrackerUnrolledState<T>,
         reference: &AsrTrackerUnrolledReference<T>,
         params: &AsrTrackerUnrolledParams<T>,
     ) -> Result<AsrTrackerUnrolledStep<T>, ::mpc_runtime::mpc::SolveError> {
-        use ::mpc_runtime::mpc::SolveError;
-        Self::check(state, reference, params)?;
-        let warm = self.solver.warm_start();
-        self.ubar.copy_from_slice(self.start.as_flattened());
-        let mut merit = self.linearize_at(state, reference, params)?;
-        let mut operations = AsrTrackerUnrolled::GENERATED_OPERATIONS;
-        let to_moves = |u: &[T; 8usize]| -> [[T; 4usize]; 2usize] {
-            ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * 4usize + i]))
-        };
-        let mut iterations = 0;
-        let mut qp_iterations = 0;
-        let mut qp_operations = 0;
-        let mut step_length = <T as ::mpc_runtime::Real>::ONE;
-        let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
-        let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
-        let mut converged = false;
-        loop {
-            if false && iterations > 0 {
-                let z0 = self.nominal_point();
-                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                if kkt <= <T as ::mpc_runtime::Scalar>::constant(0.0) {
-                    converged = true;
-                    break;
-                }
-            }
-            if iterations == 1usize {
-                break;
-            }
-            let solution = *self
-                .solver
-                .solve(&self.qp, ::mpc_runtime::qp::Start::Previous);
-            qp_operations += self.solver.operations();
-            qp_iterations += solution.iterations;
-            if let Some(e) = SolveError::from_qp(solution.status) {
-                if iterations == 0 {
-                    return Err(e);
-                }
-                break;
-            }
-            let qp_converged = solution.status == ::mpc_runtime::qp::QpStatus::Solved;
-            max_row_violation = solution.max_row_violation;
-            self.z = solution.z;
-            self.y_bounds = solution.y_bounds;
-            self.y_rows = solution.y_rows;
-            let qp_objective = solution.objective;
-            iterations += 1;
-            if !false {
-                let z0 = self.nominal_point();
-                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                for c in 0..8usize {
-                    self.ubar[c] = self.z[c];
-                }
-                converged = qp_converged;
-                break;
-            }
-            let z0 = self.nominal_point();
-            let predicted = self.qp.objective(&z0) - qp_objective;
-            let small = T::from_f64(1e-12)
-                * (<T as ::mpc_runtime::Real>::ONE + ::mpc_runtime::Real::abs(merit));
-            let start = self.ubar;
-            let enough = |trial_merit: T, alpha: T| {
-                trial_merit <= merit - T::from_f64(1e-4) * alpha * predicted
-                    || predicted <= small
-            };
-            let mut alpha = <T as ::mpc_runtime::Real>::ONE;
-            let mut trial: [T; 8usize] = ::core::array::from_fn(|c| self.z[c]);
-            self.ubar = trial;
-            let full = self.linearize_at(state, reference, params);
-            operations += AsrTrackerUnrolled::GENERATED_OPERATIONS;
-            let mut trial_merit = full.unwrap_or(<T as ::mpc_runtime::Real>::INFINITY);
-            let mut linearised = full.is_ok();
-            if !enough(trial_merit, alpha) {
-                linearised = false;
-                for _ in 1..30 {
-                    alpha = alpha * T::from_f64(0.5);
-                    for c in 0..8usize {
-                        trial[c] = start[c] + alpha * (self.z[c] - start[c]);
-                    }
-                    trial_merit = Self::objective(
-                        state,
-                        &to_moves(&trial),
-                        reference,
-                        params,
-                    );
-                    operations += AsrTrackerUnrolled::OBJECTIVE_OPERATIONS;
-                    if enough(trial_merit, alpha) {
-                        break;
-                    }
-                }
-            }
-            step_length = alpha;
-            self.ubar = trial;
-            merit = trial_merit;
-            if !linearised {
-                operations += AsrTrackerUnrolled::GENERATED_OPERATIONS;
-                if self.linearize_at(state, reference, params).is_err() {
-                    self.solver.restore_warm_start(&warm);
-                    return Err(SolveError::ModelNonFinite);
-                }
-            }
-        }
-        let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
-        {
-            let p = params.scalars();
-            for j in 0..2usize {
-                for i in 0..4usize {
-                    let v = j * 4usize + i;
-                    let (mut lo, mut hi) = (self.qp.lb[v], self.qp.ub[v]);
-                    if j > 0 && i == 0usize {
-                        lo = ::mpc_runtime::Real::max(
-                            lo,
-                            self.moves[j - 1][i]
-                                + <T as ::mpc_runtime::Scalar>::constant(-0.5),
-                        );
-                        hi = ::mpc_runtime::Real::min(
-                            hi,
-                            self.moves[j - 1][i]
-                                + <T as ::mpc_runtime::Scalar>::constant(0.5),
-                        );
-                    }
-                    if j > 0 && i == 1usize {
-                        lo = ::mpc_runtime::Real::max(
-                            lo,
-                            self.moves[j - 1][i]
-                                + <T as ::mpc_runtime::Scalar>::constant(-0.5),
-                        );
-                        hi = ::mpc_runtime::Real::min(
-                            hi,
-                            self.moves[j - 1][i]
-                                + <T as ::mpc_runtime::Scalar>::constant(0.5),
-                        );
-                    }
-                    self.moves[j][i] = ::mpc_runtime::Real::min(
-                        ::mpc_runtime::Real::max(self.ubar[v], lo),
-                        hi,
-                    );
-                    bound_projection = ::mpc_runtime::Real::max(
-                        bound_projection,
-                        ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
-                    );
-                }
-            }
-        }
-        let projected = bound_projection != <T as ::mpc_runtime::Real>::ZERO || !false;
-        let mut states: [AsrTrackerUnrolledState<T>; 20usize] = ::core::array::from_fn(|
-            k|
-        AsrTrackerUnrolledState::from_array(self.xbar[k + 1]));
-        let mut objective = merit;
-        if projected {
-            operations += AsrTrackerUnrolled::OBJECTIVE_OPERATIONS;
-            let (value, predicted) = Self::predict(
-                state,
-                &self.moves,
-                reference,
-                params,
-            );
-            objective = value;
-            states = predicted.map(AsrTrackerUnrolledState::from_array);
-        }
-        let slacks: [T; 80usize] = if false {
-            let z0 = self.nominal_point();
-            ::core::array::from_fn(|s| z0[8usize + s])
-        } else {
-            ::core::array::from_fn(|s| self.z[8usize + s])
-        };
-        self.start = self.moves;
-        ::mpc_runtime::mpc::WarmStart::Shift.apply(&mut self.start);
-        let status = if converged {
-            ::mpc_runtime::mpc::Status::Converged
-        } else {
-            ::mpc_runtime::mpc::Status::MaxIterations
-        };
-        Ok(AsrTrackerUnrolledStep {
-            input: AsrTrackerUnrolledInput::from_array(self.moves[0]),
-            moves: self.moves.map(AsrTrackerUnrolledInput::from_array),
-            states,
-            slacks,
-            objective,
-            iterations,
-            qp_iterations,
-            kkt_residual: kkt,
-            step_length,
-            status,
-            max_row_violation,
-            bound_projection,
-            operations: operations + qp_operations,
-        })
+        self.solver
+            .solve_once(::mpc_runtime::mpc::WarmStart::Shift, state, reference, params)
+            .map(::mpc_runtime::__private::step)
     }
 }
 #[allow(clippy::identity_op)]
@@ -23085,9 +22552,12 @@ for AsrTrackerUnrolled<T> {
         if moves.len() != 8usize {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
-        self.start = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
-            moves[j * 4usize + i]
-        }));
+        self.solver
+            .set_start(
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    moves[j * 4usize + i]
+                })),
+            );
         Ok(())
     }
     fn reset(&mut self) {

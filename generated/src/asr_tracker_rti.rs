@@ -7,22 +7,16 @@
 ///The controller's workspace: its QP (88 variables, 80 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`AsrTrackerRti::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct AsrTrackerRti<T = f64> {
-    qp: ::mpc_runtime::qp::QpProblem<T, 88usize, 80usize>,
-    solver: ::mpc_runtime::qp::SoftQpSolver<T, 88usize, 8usize, 80usize>,
-    moves: [[T; 4usize]; 2usize],
-    start: [[T; 4usize]; 2usize],
-    ubar: [T; 8usize],
-    xbar: [[T; 5usize]; 21usize],
-    jac: [[T; 29usize]; 20usize],
-    obs: [[T; 5usize]; 20usize],
-    obs_jac: [[T; 0usize]; 20usize],
-    offset: [T; 80usize],
-    sens: [[T; 8usize]; 5usize],
-    hsum: [[T; 8usize]; 8usize],
-    gsum: [T; 8usize],
-    z: [T; 88usize],
-    y_bounds: [T; 88usize],
-    y_rows: [T; 80usize],
+    solver: ::mpc_runtime::__private::Solver<
+        T,
+        AsrTrackerRtiKernels<T>,
+        ::mpc_runtime::qp::SoftQpSolver<T, 88usize, 8usize, 80usize>,
+        4usize,
+        2usize,
+        8usize,
+        88usize,
+        80usize,
+    >,
 }
 ///The states of [`AsrTrackerRti`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -55,6 +49,14 @@ impl<S: Copy> AsrTrackerRtiState<S> {
         }
     }
 }
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 5usize> for AsrTrackerRtiState<S> {
+    fn to_array(&self) -> [S; 5usize] {
+        AsrTrackerRtiState::to_array(self)
+    }
+    fn from_array(values: [S; 5usize]) -> Self {
+        AsrTrackerRtiState::from_array(values)
+    }
+}
 ///The inputs of [`AsrTrackerRti`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct AsrTrackerRtiInput<S = f64> {
@@ -81,6 +83,14 @@ impl<S: Copy> AsrTrackerRtiInput<S> {
             f3: values[2usize],
             f4: values[3usize],
         }
+    }
+}
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 4usize> for AsrTrackerRtiInput<S> {
+    fn to_array(&self) -> [S; 4usize] {
+        AsrTrackerRtiInput::to_array(self)
+    }
+    fn from_array(values: [S; 4usize]) -> Self {
+        AsrTrackerRtiInput::from_array(values)
     }
 }
 ///The run-time parameters of [`AsrTrackerRti`], given at each solve.
@@ -4290,31 +4300,22 @@ impl<T> ::mpc_runtime::mpc::Model for AsrTrackerRti<T> {
         panic!("{} has no penalty {j}", "AsrTrackerRti")
     }
 }
-impl AsrTrackerRti {
-    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-    pub fn new() -> Self {
-        Self::default()
-    }
-    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing), counted in the macro (a penalty over an array for
-    /// one entry).
-    pub const GENERATED_OPERATIONS: usize = 61048usize;
-    /// Arithmetic operations of one adjoint gradient with the objective (the
-    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
-    pub const GRADIENT_OPERATIONS: usize = 53344usize;
-    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
-    pub const OBJECTIVE_OPERATIONS: usize = 12488usize;
-    /// Whether the condensing code is unrolled over the stages (else a loop).
-    pub const UNROLLED: bool = false;
+///The kernels of [`AsrTrackerRti`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct AsrTrackerRtiKernels<T> {
+    xbar: [[T; 5usize]; 21usize],
+    jac: [[T; 29usize]; 20usize],
+    obs: [[T; 5usize]; 20usize],
+    obs_jac: [[T; 0usize]; 20usize],
+    offset: [T; 80usize],
+    sens: [[T; 8usize]; 5usize],
+    hsum: [[T; 8usize]; 8usize],
+    gsum: [T; 8usize],
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for AsrTrackerRti<T> {
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+for AsrTrackerRtiKernels<T> {
     fn default() -> Self {
-        let mut c = Self {
-            qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
-            solver: ::core::default::Default::default(),
-            moves: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize],
-            start: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize],
-            ubar: [<T as ::mpc_runtime::Real>::ZERO; 8usize],
+        Self {
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 21usize],
             jac: [[<T as ::mpc_runtime::Real>::ZERO; 29usize]; 20usize],
             obs: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 20usize],
@@ -4323,89 +4324,51 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for AsrTrackerRti<T
             sens: [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 5usize],
             hsum: [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 8usize],
             gsum: [<T as ::mpc_runtime::Real>::ZERO; 8usize],
-            z: [<T as ::mpc_runtime::Real>::ZERO; 88usize],
-            y_bounds: [<T as ::mpc_runtime::Real>::ZERO; 88usize],
-            y_rows: [<T as ::mpc_runtime::Real>::ZERO; 80usize],
-        };
-        c.init();
-        c
+        }
     }
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
-    #[allow(clippy::all)]
-    fn init(&mut self) {
+#[allow(clippy::all, unused_variables, unused_mut)]
+impl<
+    T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+> ::mpc_runtime::__private::Kernels<T, 4usize, 2usize, 88usize, 80usize>
+for AsrTrackerRtiKernels<T> {
+    type State = AsrTrackerRtiState<T>;
+    type Reference = AsrTrackerRtiReference<T>;
+    type Params = AsrTrackerRtiParams<T>;
+    type States = [[T; 5usize]; 20usize];
+    const LINEARIZATION_OPERATIONS: usize = AsrTrackerRti::GENERATED_OPERATIONS;
+    const GRADIENT_OPERATIONS: usize = AsrTrackerRti::GRADIENT_OPERATIONS;
+    const OBJECTIVE_OPERATIONS: usize = AsrTrackerRti::OBJECTIVE_OPERATIONS;
+    fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 88usize, 80usize>) {
         for k in 0..20usize {
             let (v, r) = (8usize + 0usize + k, 0usize + k);
-            self.qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
-            self.qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(1000.0);
-            self.qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            self.qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
+            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
+            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(1000.0);
+            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
         }
         for k in 0..20usize {
             let (v, r) = (8usize + 20usize + k, 20usize + k);
-            self.qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
-            self.qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(1000.0);
-            self.qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            self.qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(-1.0);
+            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
+            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(1000.0);
+            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(-1.0);
         }
         for k in 0..20usize {
             let (v, r) = (8usize + 40usize + k, 40usize + k);
-            self.qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
-            self.qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(1000.0);
-            self.qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            self.qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
+            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
+            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(1000.0);
+            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
         }
         for k in 0..20usize {
             let (v, r) = (8usize + 60usize + k, 60usize + k);
-            self.qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
-            self.qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(1000.0);
-            self.qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            self.qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(-1.0);
+            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
+            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(1000.0);
+            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(-1.0);
         }
     }
-    /// Forgets the previous solution: the next solve starts cold, from zero moves.
-    pub fn reset(&mut self) {
-        self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize];
-        self.start = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 2usize];
-        self.solver.reset();
-    }
-    ///The moves of the last successful solve.
-    pub fn moves(&self) -> [AsrTrackerRtiInput<T>; 2usize] {
-        self.moves.map(AsrTrackerRtiInput::from_array)
-    }
-    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
-    pub fn start_moves(&self) -> [AsrTrackerRtiInput<T>; 2usize] {
-        self.start.map(AsrTrackerRtiInput::from_array)
-    }
-    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
-    pub fn set_moves(&mut self, moves: &[AsrTrackerRtiInput<T>; 2usize]) {
-        self.start = moves.map(|m| m.to_array());
-    }
-    /// The QP of the last linearisation (the tests compare it with the witness's); after
-    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
-    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 88usize, 80usize> {
-        &self.qp
-    }
-    /// The QP a solve would build at `moves`: the model linearised and condensed along
-    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
-    /// at the iterate before its answer when it stopped on the gradient alone).
-    /// Changes the linearisation, not the moves or the warm start.
-    pub fn qp_at(
-        &mut self,
-        state: &AsrTrackerRtiState<T>,
-        moves: &[[T; 4usize]; 2usize],
-        reference: &AsrTrackerRtiReference<T>,
-        params: &AsrTrackerRtiParams<T>,
-    ) -> Result<
-        &::mpc_runtime::qp::QpProblem<T, 88usize, 80usize>,
-        ::mpc_runtime::mpc::SolveError,
-    > {
-        Self::check(state, reference, params)?;
-        self.ubar.copy_from_slice(moves.as_flattened());
-        self.linearize_at(state, reference, params)?;
-        Ok(&self.qp)
-    }
-    /// `Err` for a non-finite argument.
     fn check(
         state: &AsrTrackerRtiState<T>,
         reference: &AsrTrackerRtiReference<T>,
@@ -4429,14 +4392,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
         }
         Ok(())
     }
-    /// Simulates and linearises the model along the nominal moves `self.ubar`,
-    /// evaluates the penalties, condenses, and sets the QP's bounds; returns the
-    /// objective of the nominal moves, [`Self::objective`]'s sums in its order, from
-    /// the values the linearisation computes anyway (the SQP's line search needs no
-    /// other pass at a point it linearises).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    fn linearize_at(
+    fn linearize(
         &mut self,
+        moves: &[[T; 4usize]; 2usize],
         state: &AsrTrackerRtiState<T>,
         reference: &AsrTrackerRtiReference<T>,
         params: &AsrTrackerRtiParams<T>,
@@ -4451,8 +4409,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
         let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..20usize {
-            let m = k.min(1usize);
-            let u: [T; 4usize] = ::core::array::from_fn(|i| self.ubar[m * 4usize + i]);
+            let u = moves[k.min(1usize)];
             let (next, jac) = AsrTrackerRti::linearize(&self.xbar[k], &u, &p);
             finite_model = finite_model & finite(&jac);
             self.jac[k] = jac;
@@ -4489,14 +4446,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
                     += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
                         + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
             }
-            if k + 1 == 20usize {}
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             self.xbar[k + 1] = next;
         }
-        let moves: [[T; 4usize]; 2usize] = ::core::array::from_fn(|j| ::core::array::from_fn(|
-            i|
-        self.ubar[j * 4usize + i]));
         for j in 0..2usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
@@ -4532,15 +4485,25 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
         if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
+        Ok(cost)
+    }
+    fn condense(
+        &mut self,
+        qp: &mut ::mpc_runtime::qp::QpProblem<T, 88usize, 80usize>,
+        moves: &[[T; 4usize]; 2usize],
+        reference: &AsrTrackerRtiReference<T>,
+    ) {
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
         {
-            let c0: T = self.ubar[0usize];
-            let c1: T = self.ubar[1usize];
-            let c2: T = self.ubar[2usize];
-            let c3: T = self.ubar[3usize];
-            let c4: T = self.ubar[4usize];
-            let c5: T = self.ubar[5usize];
-            let c6: T = self.ubar[6usize];
-            let c7: T = self.ubar[7usize];
+            let c0: T = moves[0usize][0usize];
+            let c1: T = moves[0usize][1usize];
+            let c2: T = moves[0usize][2usize];
+            let c3: T = moves[0usize][3usize];
+            let c4: T = moves[1usize][0usize];
+            let c5: T = moves[1usize][1usize];
+            let c6: T = moves[1usize][2usize];
+            let c7: T = moves[1usize][3usize];
             let c8: T = uref[0usize];
             let c9: T = uref[1usize];
             let c10: T = uref[2usize];
@@ -4613,14 +4576,14 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
         self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 5usize];
         for k in 0..19usize {
             {
-                let c0: T = self.ubar[0usize];
-                let c1: T = self.ubar[1usize];
-                let c2: T = self.ubar[2usize];
-                let c3: T = self.ubar[3usize];
-                let c4: T = self.ubar[4usize];
-                let c5: T = self.ubar[5usize];
-                let c6: T = self.ubar[6usize];
-                let c7: T = self.ubar[7usize];
+                let c0: T = moves[0usize][0usize];
+                let c1: T = moves[0usize][1usize];
+                let c2: T = moves[0usize][2usize];
+                let c3: T = moves[0usize][3usize];
+                let c4: T = moves[1usize][0usize];
+                let c5: T = moves[1usize][1usize];
+                let c6: T = moves[1usize][2usize];
+                let c7: T = moves[1usize][3usize];
                 let c9: T = self.sens[0usize][0usize];
                 let c10: T = self.sens[0usize][1usize];
                 let c11: T = self.sens[0usize][2usize];
@@ -5367,41 +5330,41 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
                 self.gsum[5usize] = c665;
                 self.gsum[6usize] = c680;
                 self.gsum[7usize] = c697;
-                self.qp.a[0usize + k][0usize] = c295;
-                self.qp.a[0usize + k][1usize] = c298;
-                self.qp.a[0usize + k][2usize] = c301;
-                self.qp.a[0usize + k][3usize] = c304;
-                self.qp.a[0usize + k][4usize] = c307;
-                self.qp.a[0usize + k][5usize] = c310;
-                self.qp.a[0usize + k][6usize] = c313;
-                self.qp.a[0usize + k][7usize] = c316;
+                qp.a[0usize + k][0usize] = c295;
+                qp.a[0usize + k][1usize] = c298;
+                qp.a[0usize + k][2usize] = c301;
+                qp.a[0usize + k][3usize] = c304;
+                qp.a[0usize + k][4usize] = c307;
+                qp.a[0usize + k][5usize] = c310;
+                qp.a[0usize + k][6usize] = c313;
+                qp.a[0usize + k][7usize] = c316;
                 self.offset[0usize + k] = c404;
-                self.qp.a[20usize + k][0usize] = c295;
-                self.qp.a[20usize + k][1usize] = c298;
-                self.qp.a[20usize + k][2usize] = c301;
-                self.qp.a[20usize + k][3usize] = c304;
-                self.qp.a[20usize + k][4usize] = c307;
-                self.qp.a[20usize + k][5usize] = c310;
-                self.qp.a[20usize + k][6usize] = c313;
-                self.qp.a[20usize + k][7usize] = c316;
+                qp.a[20usize + k][0usize] = c295;
+                qp.a[20usize + k][1usize] = c298;
+                qp.a[20usize + k][2usize] = c301;
+                qp.a[20usize + k][3usize] = c304;
+                qp.a[20usize + k][4usize] = c307;
+                qp.a[20usize + k][5usize] = c310;
+                qp.a[20usize + k][6usize] = c313;
+                qp.a[20usize + k][7usize] = c316;
                 self.offset[20usize + k] = c404;
-                self.qp.a[40usize + k][0usize] = c319;
-                self.qp.a[40usize + k][1usize] = c322;
-                self.qp.a[40usize + k][2usize] = c325;
-                self.qp.a[40usize + k][3usize] = c328;
-                self.qp.a[40usize + k][4usize] = c331;
-                self.qp.a[40usize + k][5usize] = c334;
-                self.qp.a[40usize + k][6usize] = c337;
-                self.qp.a[40usize + k][7usize] = c340;
+                qp.a[40usize + k][0usize] = c319;
+                qp.a[40usize + k][1usize] = c322;
+                qp.a[40usize + k][2usize] = c325;
+                qp.a[40usize + k][3usize] = c328;
+                qp.a[40usize + k][4usize] = c331;
+                qp.a[40usize + k][5usize] = c334;
+                qp.a[40usize + k][6usize] = c337;
+                qp.a[40usize + k][7usize] = c340;
                 self.offset[40usize + k] = c420;
-                self.qp.a[60usize + k][0usize] = c319;
-                self.qp.a[60usize + k][1usize] = c322;
-                self.qp.a[60usize + k][2usize] = c325;
-                self.qp.a[60usize + k][3usize] = c328;
-                self.qp.a[60usize + k][4usize] = c331;
-                self.qp.a[60usize + k][5usize] = c334;
-                self.qp.a[60usize + k][6usize] = c337;
-                self.qp.a[60usize + k][7usize] = c340;
+                qp.a[60usize + k][0usize] = c319;
+                qp.a[60usize + k][1usize] = c322;
+                qp.a[60usize + k][2usize] = c325;
+                qp.a[60usize + k][3usize] = c328;
+                qp.a[60usize + k][4usize] = c331;
+                qp.a[60usize + k][5usize] = c334;
+                qp.a[60usize + k][6usize] = c337;
+                qp.a[60usize + k][7usize] = c340;
                 self.offset[60usize + k] = c420;
             }
         }
@@ -5409,14 +5372,14 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
             let k: usize = 19usize;
             {
                 {
-                    let c0: T = self.ubar[0usize];
-                    let c1: T = self.ubar[1usize];
-                    let c2: T = self.ubar[2usize];
-                    let c3: T = self.ubar[3usize];
-                    let c4: T = self.ubar[4usize];
-                    let c5: T = self.ubar[5usize];
-                    let c6: T = self.ubar[6usize];
-                    let c7: T = self.ubar[7usize];
+                    let c0: T = moves[0usize][0usize];
+                    let c1: T = moves[0usize][1usize];
+                    let c2: T = moves[0usize][2usize];
+                    let c3: T = moves[0usize][3usize];
+                    let c4: T = moves[1usize][0usize];
+                    let c5: T = moves[1usize][1usize];
+                    let c6: T = moves[1usize][2usize];
+                    let c7: T = moves[1usize][3usize];
                     let c9: T = self.sens[0usize][0usize];
                     let c10: T = self.sens[0usize][1usize];
                     let c11: T = self.sens[0usize][2usize];
@@ -6163,371 +6126,123 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
                     self.gsum[5usize] = c665;
                     self.gsum[6usize] = c680;
                     self.gsum[7usize] = c697;
-                    self.qp.a[0usize + k][0usize] = c295;
-                    self.qp.a[0usize + k][1usize] = c298;
-                    self.qp.a[0usize + k][2usize] = c301;
-                    self.qp.a[0usize + k][3usize] = c304;
-                    self.qp.a[0usize + k][4usize] = c307;
-                    self.qp.a[0usize + k][5usize] = c310;
-                    self.qp.a[0usize + k][6usize] = c313;
-                    self.qp.a[0usize + k][7usize] = c316;
+                    qp.a[0usize + k][0usize] = c295;
+                    qp.a[0usize + k][1usize] = c298;
+                    qp.a[0usize + k][2usize] = c301;
+                    qp.a[0usize + k][3usize] = c304;
+                    qp.a[0usize + k][4usize] = c307;
+                    qp.a[0usize + k][5usize] = c310;
+                    qp.a[0usize + k][6usize] = c313;
+                    qp.a[0usize + k][7usize] = c316;
                     self.offset[0usize + k] = c404;
-                    self.qp.a[20usize + k][0usize] = c295;
-                    self.qp.a[20usize + k][1usize] = c298;
-                    self.qp.a[20usize + k][2usize] = c301;
-                    self.qp.a[20usize + k][3usize] = c304;
-                    self.qp.a[20usize + k][4usize] = c307;
-                    self.qp.a[20usize + k][5usize] = c310;
-                    self.qp.a[20usize + k][6usize] = c313;
-                    self.qp.a[20usize + k][7usize] = c316;
+                    qp.a[20usize + k][0usize] = c295;
+                    qp.a[20usize + k][1usize] = c298;
+                    qp.a[20usize + k][2usize] = c301;
+                    qp.a[20usize + k][3usize] = c304;
+                    qp.a[20usize + k][4usize] = c307;
+                    qp.a[20usize + k][5usize] = c310;
+                    qp.a[20usize + k][6usize] = c313;
+                    qp.a[20usize + k][7usize] = c316;
                     self.offset[20usize + k] = c404;
-                    self.qp.a[40usize + k][0usize] = c319;
-                    self.qp.a[40usize + k][1usize] = c322;
-                    self.qp.a[40usize + k][2usize] = c325;
-                    self.qp.a[40usize + k][3usize] = c328;
-                    self.qp.a[40usize + k][4usize] = c331;
-                    self.qp.a[40usize + k][5usize] = c334;
-                    self.qp.a[40usize + k][6usize] = c337;
-                    self.qp.a[40usize + k][7usize] = c340;
+                    qp.a[40usize + k][0usize] = c319;
+                    qp.a[40usize + k][1usize] = c322;
+                    qp.a[40usize + k][2usize] = c325;
+                    qp.a[40usize + k][3usize] = c328;
+                    qp.a[40usize + k][4usize] = c331;
+                    qp.a[40usize + k][5usize] = c334;
+                    qp.a[40usize + k][6usize] = c337;
+                    qp.a[40usize + k][7usize] = c340;
                     self.offset[40usize + k] = c420;
-                    self.qp.a[60usize + k][0usize] = c319;
-                    self.qp.a[60usize + k][1usize] = c322;
-                    self.qp.a[60usize + k][2usize] = c325;
-                    self.qp.a[60usize + k][3usize] = c328;
-                    self.qp.a[60usize + k][4usize] = c331;
-                    self.qp.a[60usize + k][5usize] = c334;
-                    self.qp.a[60usize + k][6usize] = c337;
-                    self.qp.a[60usize + k][7usize] = c340;
+                    qp.a[60usize + k][0usize] = c319;
+                    qp.a[60usize + k][1usize] = c322;
+                    qp.a[60usize + k][2usize] = c325;
+                    qp.a[60usize + k][3usize] = c328;
+                    qp.a[60usize + k][4usize] = c331;
+                    qp.a[60usize + k][5usize] = c334;
+                    qp.a[60usize + k][6usize] = c337;
+                    qp.a[60usize + k][7usize] = c340;
                     self.offset[60usize + k] = c420;
                 }
             }
         }
         for a in 0..8usize {
             for b in 0..=a {
-                self.qp.h[a][b] = self.hsum[a][b];
-                self.qp.h[b][a] = self.hsum[a][b];
+                qp.h[a][b] = self.hsum[a][b];
+                qp.h[b][a] = self.hsum[a][b];
             }
         }
         for a in 0..8usize {
-            self.qp.g[a] = self.gsum[a];
+            qp.g[a] = self.gsum[a];
         }
-        for a in 0..8usize {
-            let mut s = <T as ::mpc_runtime::Real>::ZERO;
-            for b in 0..8usize {
-                s += self.qp.h[a][b] * self.ubar[b];
-            }
-            self.qp.g[a] -= s;
-        }
-        let mut lo = [-<T as ::mpc_runtime::Real>::INFINITY; 4usize];
-        let mut hi = [<T as ::mpc_runtime::Real>::INFINITY; 4usize];
-        lo[0usize] = ::mpc_runtime::Real::max(
-            lo[0usize],
+    }
+    fn bounds(
+        &self,
+        qp: &mut ::mpc_runtime::qp::QpProblem<T, 88usize, 80usize>,
+        reference: &AsrTrackerRtiReference<T>,
+        params: &AsrTrackerRtiParams<T>,
+    ) {
+        let p = params.scalars();
+        let uprev = reference.previous_input.to_array();
+        let lo: [T; 4usize] = [
             <T as ::mpc_runtime::Scalar>::constant(-3.0),
-        );
-        hi[0usize] = ::mpc_runtime::Real::min(
-            hi[0usize],
-            <T as ::mpc_runtime::Scalar>::constant(3.0),
-        );
-        lo[1usize] = ::mpc_runtime::Real::max(
-            lo[1usize],
             <T as ::mpc_runtime::Scalar>::constant(-3.0),
-        );
-        hi[1usize] = ::mpc_runtime::Real::min(
-            hi[1usize],
-            <T as ::mpc_runtime::Scalar>::constant(3.0),
-        );
-        lo[2usize] = ::mpc_runtime::Real::max(
-            lo[2usize],
             <T as ::mpc_runtime::Scalar>::constant(-3.0),
-        );
-        hi[2usize] = ::mpc_runtime::Real::min(
-            hi[2usize],
-            <T as ::mpc_runtime::Scalar>::constant(3.0),
-        );
-        lo[3usize] = ::mpc_runtime::Real::max(
-            lo[3usize],
             <T as ::mpc_runtime::Scalar>::constant(-3.0),
-        );
-        hi[3usize] = ::mpc_runtime::Real::min(
-            hi[3usize],
+        ];
+        let hi: [T; 4usize] = [
             <T as ::mpc_runtime::Scalar>::constant(3.0),
-        );
+            <T as ::mpc_runtime::Scalar>::constant(3.0),
+            <T as ::mpc_runtime::Scalar>::constant(3.0),
+            <T as ::mpc_runtime::Scalar>::constant(3.0),
+        ];
         for j in 0..2usize {
             for i in 0..4usize {
-                self.qp.lb[j * 4usize + i] = lo[i];
-                self.qp.ub[j * 4usize + i] = hi[i];
+                qp.lb[j * 4usize + i] = lo[i];
+                qp.ub[j * 4usize + i] = hi[i];
             }
         }
         for k in 0..20usize {
             let r = 0usize + k;
-            self.qp.lba[r] = -p[0usize] - self.offset[r];
+            qp.lba[r] = -p[0usize] - self.offset[r];
         }
         for k in 0..20usize {
             let r = 20usize + k;
-            self.qp.uba[r] = p[0usize] - self.offset[r];
+            qp.uba[r] = p[0usize] - self.offset[r];
         }
         for k in 0..20usize {
             let r = 40usize + k;
-            self.qp.lba[r] = -p[1usize] - self.offset[r];
+            qp.lba[r] = -p[1usize] - self.offset[r];
         }
         for k in 0..20usize {
             let r = 60usize + k;
-            self.qp.uba[r] = p[1usize] - self.offset[r];
+            qp.uba[r] = p[1usize] - self.offset[r];
         }
-        Ok(cost)
     }
-    /// The QP's point for the nominal moves: the moves and the smallest slacks that
-    /// hold the soft rows (the violations).
-    fn nominal_point(&self) -> [T; 88usize] {
-        let mut z = [<T as ::mpc_runtime::Real>::ZERO; 88usize];
-        z[..8usize].copy_from_slice(&self.ubar);
-        for r in 0..80usize {
-            let mut v = <T as ::mpc_runtime::Real>::ZERO;
-            for c in 0..8usize {
-                v += self.qp.a[r][c] * self.ubar[c];
-            }
-            let s = if ::mpc_runtime::Real::is_finite(self.qp.uba[r]) {
-                v - self.qp.uba[r]
-            } else {
-                self.qp.lba[r] - v
-            };
-            z[8usize + r] = ::mpc_runtime::Real::max(
-                s,
-                <T as ::mpc_runtime::Real>::ZERO,
-            );
-        }
-        z
-    }
-    /// The scaled KKT residual of the current linearisation's point (`nominal_point`)
-    /// with the multipliers `y_bounds`, `y_rows` (convention `Hz + g + y_b + A'y_r
-    /// = 0`): stationarity and complementarity over `max(1, |grad|)`, and the
-    /// violation of the increment rows. The QP models the objective exactly to first
-    /// order, so this is the problem's own KKT residual.
-    #[allow(clippy::all)]
-    fn kkt_residual(
-        &self,
-        z: &[T; 88usize],
-        y_bounds: &[T; 88usize],
-        y_rows: &[T; 80usize],
-    ) -> T {
-        let hz = self.qp.hessian_times(z);
-        let grad: [T; 88usize] = ::core::array::from_fn(|i| hz[i] + self.qp.g[i]);
-        self.kkt_residual_with(&grad, z, y_bounds, y_rows)
-    }
-    /// [`Self::kkt_residual`] with the objective's gradient `grad` at `z` given.
-    #[allow(clippy::all)]
-    fn kkt_residual_with(
-        &self,
-        grad: &[T; 88usize],
-        z: &[T; 88usize],
-        y_bounds: &[T; 88usize],
-        y_rows: &[T; 80usize],
-    ) -> T {
-        let mut grad_norm = <T as ::mpc_runtime::Real>::ONE;
-        let mut stat = <T as ::mpc_runtime::Real>::ZERO;
-        let mut compl = <T as ::mpc_runtime::Real>::ZERO;
-        let mut primal = <T as ::mpc_runtime::Real>::ZERO;
-        let mut residual: [T; 88usize] = ::core::array::from_fn(|i| {
-            grad[i] + y_bounds[i]
-        });
-        self.qp.add_rows_transpose_times(y_rows, &mut residual);
-        for i in 0..88usize {
-            let gi = grad[i];
-            grad_norm = ::mpc_runtime::Real::max(
-                grad_norm,
-                ::mpc_runtime::Real::abs(gi),
-            );
-            stat = ::mpc_runtime::Real::max(stat, ::mpc_runtime::Real::abs(residual[i]));
-            let (lb, ub, y) = (self.qp.lb[i], self.qp.ub[i], y_bounds[i]);
-            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(ub)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    y
-                        * ::mpc_runtime::Real::max(
-                            ub - z[i],
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lb)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    -y
-                        * ::mpc_runtime::Real::max(
-                            z[i] - lb,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            primal = ::mpc_runtime::Real::max(
-                primal,
-                ::mpc_runtime::Real::max(lb - z[i], z[i] - ub),
-            );
-        }
-        let values = self.qp.rows_times(z);
-        for r in 0..80usize {
-            let (lo, hi, y, v) = (self.qp.lba[r], self.qp.uba[r], y_rows[r], values[r]);
-            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(hi)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    y
-                        * ::mpc_runtime::Real::max(
-                            hi - v,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lo)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    -y
-                        * ::mpc_runtime::Real::max(
-                            v - lo,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-        }
-        for r in 80usize..80usize {
-            let (lo, hi, v) = (self.qp.lba[r], self.qp.uba[r], values[r]);
-            primal = ::mpc_runtime::Real::max(
-                primal,
-                ::mpc_runtime::Real::max(lo - v, v - hi),
-            );
-        }
-        ::mpc_runtime::Real::max(
-            ::mpc_runtime::Real::max(stat, compl) / grad_norm,
-            primal,
-        )
-    }
-    /// The objective of `moves` from `state`: the cost of the declared problem with
-    /// the model simulated, the soft bounds' slacks at their smallest (the
-    /// violations), and the penalties summed over their arrays' entries.
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    pub fn objective(
-        state: &AsrTrackerRtiState<T>,
-        moves: &[[T; 4usize]; 2usize],
-        reference: &AsrTrackerRtiReference<T>,
-        params: &AsrTrackerRtiParams<T>,
-    ) -> T {
-        Self::predict(state, moves, reference, params).0
-    }
-    /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
-    /// that `objective` alone stores none).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    #[inline(always)]
-    fn predict(
-        state: &AsrTrackerRtiState<T>,
-        moves: &[[T; 4usize]; 2usize],
-        reference: &AsrTrackerRtiReference<T>,
-        params: &AsrTrackerRtiParams<T>,
-    ) -> (T, [[T; 5usize]; 20usize]) {
+    fn increment_limits(params: &AsrTrackerRtiParams<T>) -> [(T, T); 4usize] {
         let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut x = state.to_array();
-        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 20usize];
-        for k in 0..20usize {
-            x = AsrTrackerRti::step(&x, &moves[k.min(1usize)], &p);
-            states[k] = x;
-            let obs = AsrTrackerRti::observed(&x, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
-            let e = obs[2usize] - reference.track[k][2usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
-            let v = -p[0usize] - obs[3usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
-            }
-            let v = obs[3usize] - p[0usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
-            }
-            let v = -p[1usize] - obs[4usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
-            }
-            let v = obs[4usize] - p[1usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
-            }
-            if k + 1 == 20usize {}
-        }
-        for j in 0..2usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
-        }
-        for j in 0..2usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
-        }
-        for j in 0..2usize {
-            let e = moves[j][2usize] - uref[2usize];
-            let d = moves[j][2usize]
-                - if j == 0 { uprev[2usize] } else { moves[j - 1][2usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
-        }
-        for j in 0..2usize {
-            let e = moves[j][3usize] - uref[3usize];
-            let d = moves[j][3usize]
-                - if j == 0 { uprev[3usize] } else { moves[j - 1][3usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
-        }
-        (cost, states)
+        let (lo, hi): ([T; 4usize], [T; 4usize]) = (
+            [
+                -<T as ::mpc_runtime::Real>::INFINITY,
+                -<T as ::mpc_runtime::Real>::INFINITY,
+                -<T as ::mpc_runtime::Real>::INFINITY,
+                -<T as ::mpc_runtime::Real>::INFINITY,
+            ],
+            [
+                <T as ::mpc_runtime::Real>::INFINITY,
+                <T as ::mpc_runtime::Real>::INFINITY,
+                <T as ::mpc_runtime::Real>::INFINITY,
+                <T as ::mpc_runtime::Real>::INFINITY,
+            ],
+        );
+        ::core::array::from_fn(|i| (lo[i], hi[i]))
     }
-    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
-    /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack), by the adjoint: one pass simulating `moves` with
-    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
-    /// gradient back. Overwrites the controller's linearisation (not its moves).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    pub fn objective_gradient(
-        &mut self,
-        state: &AsrTrackerRtiState<T>,
-        moves: &[[T; 4usize]; 2usize],
-        reference: &AsrTrackerRtiReference<T>,
-        params: &AsrTrackerRtiParams<T>,
-    ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
-        Self::check(state, reference, params)?;
-        self.value_and_gradient(state, moves, reference, params).map(|(_, g)| g)
-    }
-    /// [`Self::objective`] and [`Self::objective_gradient`] in one pass (the
-    /// arguments checked by the caller).
-    #[allow(clippy::all, unused_variables, unused_mut)]
     fn value_and_gradient(
         &mut self,
-        state: &AsrTrackerRtiState<T>,
         moves: &[[T; 4usize]; 2usize],
+        state: &AsrTrackerRtiState<T>,
         reference: &AsrTrackerRtiReference<T>,
         params: &AsrTrackerRtiParams<T>,
-    ) -> Result<(T, [T; 8usize]), ::mpc_runtime::mpc::SolveError> {
+    ) -> Result<(T, [[T; 4usize]; 2usize]), ::mpc_runtime::mpc::SolveError> {
         let finite = |v: &[T]| {
             v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
         };
@@ -6575,7 +6290,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
                     += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
                         + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
             }
-            if k + 1 == 20usize {}
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
             self.obs[k] = obs;
@@ -6627,7 +6341,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
                         * (<T as ::mpc_runtime::Scalar>::constant(1000.0)
                             + <T as ::mpc_runtime::Scalar>::constant(20.0) * v);
             }
-            if k + 1 == 20usize {}
             let c: [[T; 5usize]; 5usize] = [
                 [
                     <T as ::mpc_runtime::Scalar>::constant(1.0),
@@ -6840,179 +6553,229 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
-        Ok((cost, grad))
+        Ok((
+            cost,
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 4usize + i])),
+        ))
+    }
+    #[inline(always)]
+    fn predict(
+        moves: &[[T; 4usize]; 2usize],
+        state: &AsrTrackerRtiState<T>,
+        reference: &AsrTrackerRtiReference<T>,
+        params: &AsrTrackerRtiParams<T>,
+    ) -> (T, [[T; 5usize]; 20usize]) {
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut x = state.to_array();
+        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 20usize];
+        for k in 0..20usize {
+            x = AsrTrackerRti::step(&x, &moves[k.min(1usize)], &p);
+            states[k] = x;
+            let obs = AsrTrackerRti::observed(&x, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
+            let e = obs[1usize] - reference.track[k][1usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
+            let e = obs[2usize] - reference.track[k][2usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            let v = -p[0usize] - obs[3usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+            }
+            let v = obs[3usize] - p[0usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+            }
+            let v = -p[1usize] - obs[4usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+            }
+            let v = obs[4usize] - p[1usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+            }
+        }
+        for j in 0..2usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+        }
+        for j in 0..2usize {
+            let e = moves[j][1usize] - uref[1usize];
+            let d = moves[j][1usize]
+                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+        }
+        for j in 0..2usize {
+            let e = moves[j][2usize] - uref[2usize];
+            let d = moves[j][2usize]
+                - if j == 0 { uprev[2usize] } else { moves[j - 1][2usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+        }
+        for j in 0..2usize {
+            let e = moves[j][3usize] - uref[3usize];
+            let d = moves[j][3usize]
+                - if j == 0 { uprev[3usize] } else { moves[j - 1][3usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+        }
+        (cost, states)
+    }
+    fn states(&self) -> [[T; 5usize]; 20usize] {
+        ::core::array::from_fn(|k| self.xbar[k + 1])
+    }
+}
+impl AsrTrackerRti {
+    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+    /// derivatives, condensing), counted in the macro (a penalty over an array for
+    /// one entry).
+    pub const GENERATED_OPERATIONS: usize = 61048usize;
+    /// Arithmetic operations of one adjoint gradient with the objective (the
+    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+    pub const GRADIENT_OPERATIONS: usize = 53344usize;
+    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+    pub const OBJECTIVE_OPERATIONS: usize = 12488usize;
+    /// Whether the condensing code is unrolled over the stages (else a loop).
+    pub const UNROLLED: bool = false;
+}
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for AsrTrackerRti<T> {
+    fn default() -> Self {
+        Self {
+            solver: ::mpc_runtime::__private::Solver::new(
+                AsrTrackerRtiKernels::default(),
+            ),
+        }
+    }
+}
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
+    /// Forgets the previous solution: the next solve starts cold, from zero moves.
+    pub fn reset(&mut self) {
+        self.solver.reset();
+    }
+    /// The moves of the last successful solve.
+    pub fn moves(&self) -> [AsrTrackerRtiInput<T>; 2usize] {
+        self.solver.moves().map(AsrTrackerRtiInput::from_array)
+    }
+    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+    pub fn start_moves(&self) -> [AsrTrackerRtiInput<T>; 2usize] {
+        self.solver.start_moves().map(AsrTrackerRtiInput::from_array)
+    }
+    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+    pub fn set_moves(&mut self, moves: &[AsrTrackerRtiInput<T>; 2usize]) {
+        self.solver.set_start(moves.map(|m| m.to_array()));
+    }
+    /// The QP of the last linearisation (the tests compare it with the witness's); after
+    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 88usize, 80usize> {
+        self.solver.qp()
+    }
+    /// The QP a solve would build at `moves`: the model linearised and condensed along
+    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+    /// at the iterate before its answer when it stopped on the gradient alone).
+    /// Changes the linearisation, not the moves or the warm start.
+    pub fn qp_at(
+        &mut self,
+        state: &AsrTrackerRtiState<T>,
+        moves: &[[T; 4usize]; 2usize],
+        reference: &AsrTrackerRtiReference<T>,
+        params: &AsrTrackerRtiParams<T>,
+    ) -> Result<
+        &::mpc_runtime::qp::QpProblem<T, 88usize, 80usize>,
+        ::mpc_runtime::mpc::SolveError,
+    > {
+        self.solver.qp_at(moves, state, reference, params)
+    }
+    /// The objective of `moves` from `state`: the cost of the declared problem with
+    /// the model simulated, the soft bounds' slacks at their smallest (the
+    /// violations), and the penalties summed over their arrays' entries.
+    pub fn objective(
+        state: &AsrTrackerRtiState<T>,
+        moves: &[[T; 4usize]; 2usize],
+        reference: &AsrTrackerRtiReference<T>,
+        params: &AsrTrackerRtiParams<T>,
+    ) -> T {
+        <AsrTrackerRtiKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            4usize,
+            2usize,
+            88usize,
+            80usize,
+        >>::predict(moves, state, reference, params)
+            .0
+    }
+    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+    /// where the objective is differentiable (a soft bound exactly at its limit takes
+    /// the side without its slack), by the adjoint: one pass simulating `moves` with
+    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+    /// gradient back. Overwrites the controller's linearisation (not its moves).
+    pub fn objective_gradient(
+        &mut self,
+        state: &AsrTrackerRtiState<T>,
+        moves: &[[T; 4usize]; 2usize],
+        reference: &AsrTrackerRtiReference<T>,
+        params: &AsrTrackerRtiParams<T>,
+    ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
+        <AsrTrackerRtiKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            4usize,
+            2usize,
+            88usize,
+            80usize,
+        >>::check(state, reference, params)?;
+        let (_, grad) = <AsrTrackerRtiKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            4usize,
+            2usize,
+            88usize,
+            80usize,
+        >>::value_and_gradient(
+            &mut self.solver.kernels,
+            moves,
+            state,
+            reference,
+            params,
+        )?;
+        Ok(::core::array::from_fn(|c| grad[c / 4usize][c % 4usize]))
     }
     ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    #[allow(clippy::all, unused_variables, unused_mut)]
     pub fn solve(
         &mut self,
         state: &AsrTrackerRtiState<T>,
         reference: &AsrTrackerRtiReference<T>,
         params: &AsrTrackerRtiParams<T>,
     ) -> Result<AsrTrackerRtiStep<T>, ::mpc_runtime::mpc::SolveError> {
-        use ::mpc_runtime::mpc::SolveError;
-        Self::check(state, reference, params)?;
-        let warm = self.solver.warm_start();
-        self.ubar.copy_from_slice(self.start.as_flattened());
-        let mut merit = self.linearize_at(state, reference, params)?;
-        let mut operations = AsrTrackerRti::GENERATED_OPERATIONS;
-        let to_moves = |u: &[T; 8usize]| -> [[T; 4usize]; 2usize] {
-            ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * 4usize + i]))
-        };
-        let mut iterations = 0;
-        let mut qp_iterations = 0;
-        let mut qp_operations = 0;
-        let mut step_length = <T as ::mpc_runtime::Real>::ONE;
-        let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
-        let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
-        let mut converged = false;
-        loop {
-            if false && iterations > 0 {
-                let z0 = self.nominal_point();
-                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                if kkt <= <T as ::mpc_runtime::Scalar>::constant(0.0) {
-                    converged = true;
-                    break;
-                }
-            }
-            if iterations == 1usize {
-                break;
-            }
-            let solution = *self
-                .solver
-                .solve(&self.qp, ::mpc_runtime::qp::Start::Previous);
-            qp_operations += self.solver.operations();
-            qp_iterations += solution.iterations;
-            if let Some(e) = SolveError::from_qp(solution.status) {
-                if iterations == 0 {
-                    return Err(e);
-                }
-                break;
-            }
-            let qp_converged = solution.status == ::mpc_runtime::qp::QpStatus::Solved;
-            max_row_violation = solution.max_row_violation;
-            self.z = solution.z;
-            self.y_bounds = solution.y_bounds;
-            self.y_rows = solution.y_rows;
-            let qp_objective = solution.objective;
-            iterations += 1;
-            if !false {
-                let z0 = self.nominal_point();
-                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                for c in 0..8usize {
-                    self.ubar[c] = self.z[c];
-                }
-                converged = qp_converged;
-                break;
-            }
-            let z0 = self.nominal_point();
-            let predicted = self.qp.objective(&z0) - qp_objective;
-            let small = T::from_f64(1e-12)
-                * (<T as ::mpc_runtime::Real>::ONE + ::mpc_runtime::Real::abs(merit));
-            let start = self.ubar;
-            let enough = |trial_merit: T, alpha: T| {
-                trial_merit <= merit - T::from_f64(1e-4) * alpha * predicted
-                    || predicted <= small
-            };
-            let mut alpha = <T as ::mpc_runtime::Real>::ONE;
-            let mut trial: [T; 8usize] = ::core::array::from_fn(|c| self.z[c]);
-            self.ubar = trial;
-            let full = self.linearize_at(state, reference, params);
-            operations += AsrTrackerRti::GENERATED_OPERATIONS;
-            let mut trial_merit = full.unwrap_or(<T as ::mpc_runtime::Real>::INFINITY);
-            let mut linearised = full.is_ok();
-            if !enough(trial_merit, alpha) {
-                linearised = false;
-                for _ in 1..30 {
-                    alpha = alpha * T::from_f64(0.5);
-                    for c in 0..8usize {
-                        trial[c] = start[c] + alpha * (self.z[c] - start[c]);
-                    }
-                    trial_merit = Self::objective(
-                        state,
-                        &to_moves(&trial),
-                        reference,
-                        params,
-                    );
-                    operations += AsrTrackerRti::OBJECTIVE_OPERATIONS;
-                    if enough(trial_merit, alpha) {
-                        break;
-                    }
-                }
-            }
-            step_length = alpha;
-            self.ubar = trial;
-            merit = trial_merit;
-            if !linearised {
-                operations += AsrTrackerRti::GENERATED_OPERATIONS;
-                if self.linearize_at(state, reference, params).is_err() {
-                    self.solver.restore_warm_start(&warm);
-                    return Err(SolveError::ModelNonFinite);
-                }
-            }
-        }
-        let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
-        {
-            let p = params.scalars();
-            for j in 0..2usize {
-                for i in 0..4usize {
-                    let v = j * 4usize + i;
-                    let (mut lo, mut hi) = (self.qp.lb[v], self.qp.ub[v]);
-                    self.moves[j][i] = ::mpc_runtime::Real::min(
-                        ::mpc_runtime::Real::max(self.ubar[v], lo),
-                        hi,
-                    );
-                    bound_projection = ::mpc_runtime::Real::max(
-                        bound_projection,
-                        ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
-                    );
-                }
-            }
-        }
-        let projected = bound_projection != <T as ::mpc_runtime::Real>::ZERO || !false;
-        let mut states: [AsrTrackerRtiState<T>; 20usize] = ::core::array::from_fn(|k| AsrTrackerRtiState::from_array(
-            self.xbar[k + 1],
-        ));
-        let mut objective = merit;
-        if projected {
-            operations += AsrTrackerRti::OBJECTIVE_OPERATIONS;
-            let (value, predicted) = Self::predict(
-                state,
-                &self.moves,
-                reference,
-                params,
-            );
-            objective = value;
-            states = predicted.map(AsrTrackerRtiState::from_array);
-        }
-        let slacks: [T; 80usize] = if false {
-            let z0 = self.nominal_point();
-            ::core::array::from_fn(|s| z0[8usize + s])
-        } else {
-            ::core::array::from_fn(|s| self.z[8usize + s])
-        };
-        self.start = self.moves;
-        ::mpc_runtime::mpc::WarmStart::Shift.apply(&mut self.start);
-        let status = if converged {
-            ::mpc_runtime::mpc::Status::Converged
-        } else {
-            ::mpc_runtime::mpc::Status::MaxIterations
-        };
-        Ok(AsrTrackerRtiStep {
-            input: AsrTrackerRtiInput::from_array(self.moves[0]),
-            moves: self.moves.map(AsrTrackerRtiInput::from_array),
-            states,
-            slacks,
-            objective,
-            iterations,
-            qp_iterations,
-            kkt_residual: kkt,
-            step_length,
-            status,
-            max_row_violation,
-            bound_projection,
-            operations: operations + qp_operations,
-        })
+        self.solver
+            .solve_once(::mpc_runtime::mpc::WarmStart::Shift, state, reference, params)
+            .map(::mpc_runtime::__private::step)
     }
 }
 #[allow(clippy::identity_op)]
@@ -7079,9 +6842,12 @@ for AsrTrackerRti<T> {
         if moves.len() != 8usize {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
-        self.start = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
-            moves[j * 4usize + i]
-        }));
+        self.solver
+            .set_start(
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    moves[j * 4usize + i]
+                })),
+            );
         Ok(())
     }
     fn reset(&mut self) {

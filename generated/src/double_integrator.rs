@@ -7,19 +7,16 @@
 ///The controller's workspace: its QP (4 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`DoubleIntegrator::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct DoubleIntegrator<T = f64> {
-    qp: ::mpc_runtime::qp::QpProblem<T, 4usize, 0usize>,
-    solver: ::mpc_runtime::qp::DenseQpSolver<T, 4usize, 0usize>,
-    factor: ::mpc_runtime::qp::QpFactor<T, 4usize>,
-    moves: [[T; 1usize]; 4usize],
-    start: [[T; 1usize]; 4usize],
-    ubar: [T; 4usize],
-    xbar: [[T; 2usize]; 21usize],
-    jac: [[T; 0usize]; 20usize],
-    obs: [[T; 2usize]; 20usize],
-    obs_jac: [[T; 0usize]; 20usize],
-    z: [T; 4usize],
-    y_bounds: [T; 4usize],
-    y_rows: [T; 0usize],
+    solver: ::mpc_runtime::__private::Solver<
+        T,
+        DoubleIntegratorKernels<T>,
+        ::mpc_runtime::qp::DenseQpSolver<T, 4usize, 0usize>,
+        1usize,
+        4usize,
+        4usize,
+        4usize,
+        0usize,
+    >,
 }
 ///The states of [`DoubleIntegrator`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -43,6 +40,14 @@ impl<S: Copy> DoubleIntegratorState<S> {
         }
     }
 }
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for DoubleIntegratorState<S> {
+    fn to_array(&self) -> [S; 2usize] {
+        DoubleIntegratorState::to_array(self)
+    }
+    fn from_array(values: [S; 2usize]) -> Self {
+        DoubleIntegratorState::from_array(values)
+    }
+}
 ///The inputs of [`DoubleIntegrator`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct DoubleIntegratorInput<S = f64> {
@@ -58,6 +63,14 @@ impl<S: Copy> DoubleIntegratorInput<S> {
     #[allow(unused_variables)]
     pub fn from_array(values: [S; 1usize]) -> Self {
         Self { a: values[0usize] }
+    }
+}
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 1usize> for DoubleIntegratorInput<S> {
+    fn to_array(&self) -> [S; 1usize] {
+        DoubleIntegratorInput::to_array(self)
+    }
+    fn from_array(values: [S; 1usize]) -> Self {
+        DoubleIntegratorInput::from_array(values)
     }
 }
 ///The run-time parameters of [`DoubleIntegrator`], given at each solve.
@@ -284,155 +297,66 @@ impl<T> ::mpc_runtime::mpc::Model for DoubleIntegrator<T> {
         panic!("{} has no penalty {j}", "DoubleIntegrator")
     }
 }
-impl DoubleIntegrator {
-    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-    pub fn new() -> Self {
-        Self::default()
-    }
-    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing), counted in the macro (a penalty over an array for
-    /// one entry).
-    pub const GENERATED_OPERATIONS: usize = 466usize;
-    /// Arithmetic operations of one adjoint gradient with the objective (the
-    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
-    pub const GRADIENT_OPERATIONS: usize = 632usize;
-    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
-    pub const OBJECTIVE_OPERATIONS: usize = 264usize;
-    /// Whether the condensing code is unrolled over the stages (else a loop).
-    pub const UNROLLED: bool = true;
-    /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`.
-    #[allow(clippy::all)]
-    const FACTOR: [[f64; 4usize]; 4usize] = [
-        [0.32054410459401983f64, 0f64, 0f64, 0f64],
-        [-1.4482080674807256f64, 1.5804760054671632f64, 0f64, 0f64],
-        [-0.7110768392107998f64, -0.8608060897520485f64, 1.7575370593014121f64, 0f64],
-        [
-            -0.07255723281631524f64,
-            -0.3689224592025113f64,
-            -0.7005320530328006f64,
-            0.16604041222177188f64,
-        ],
-    ];
+///The kernels of [`DoubleIntegrator`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct DoubleIntegratorKernels<T> {
+    xbar: [[T; 2usize]; 21usize],
+    jac: [[T; 0usize]; 20usize],
+    obs: [[T; 2usize]; 20usize],
+    obs_jac: [[T; 0usize]; 20usize],
+    factor: ::mpc_runtime::qp::QpFactor<T, 4usize>,
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for DoubleIntegrator<T> {
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+for DoubleIntegratorKernels<T> {
     fn default() -> Self {
-        let mut c = Self {
-            qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
-            solver: ::core::default::Default::default(),
-            factor: ::mpc_runtime::__private::factor_from_rows_of_l_inv(
-                DoubleIntegrator::FACTOR
-                    .map(|row| row.map(<T as ::mpc_runtime::Real>::from_f64)),
-            ),
-            moves: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 4usize],
-            start: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 4usize],
-            ubar: [<T as ::mpc_runtime::Real>::ZERO; 4usize],
+        Self {
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 21usize],
             jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
             obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
             obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
-            z: [<T as ::mpc_runtime::Real>::ZERO; 4usize],
-            y_bounds: [<T as ::mpc_runtime::Real>::ZERO; 4usize],
-            y_rows: [<T as ::mpc_runtime::Real>::ZERO; 0usize],
-        };
-        c.init();
-        c
+            factor: ::mpc_runtime::__private::factor_from_rows_of_l_inv(
+                DoubleIntegrator::FACTOR
+                    .map(|row| row.map(<T as ::mpc_runtime::Real>::from_f64)),
+            ),
+        }
     }
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
-    #[allow(clippy::all)]
-    fn init(&mut self) {
-        self.qp.h[0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            9.732500000000009,
-        );
-        self.qp.h[1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            8.918000000000008,
-        );
-        self.qp.h[0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            8.918000000000008,
-        );
-        self.qp.h[1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            8.572000000000008,
-        );
-        self.qp.h[2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            8.305500000000007,
-        );
-        self.qp.h[0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            8.305500000000007,
-        );
-        self.qp.h[2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            7.806500000000007,
-        );
-        self.qp.h[1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            7.806500000000007,
-        );
-        self.qp.h[2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            7.507500000000007,
-        );
-        self.qp.h[3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            59.10900000000003,
-        );
-        self.qp.h[0usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            59.10900000000003,
-        );
-        self.qp.h[3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            55.87900000000002,
-        );
-        self.qp.h[1usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            55.87900000000002,
-        );
-        self.qp.h[3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+#[allow(clippy::all, unused_variables, unused_mut)]
+impl<
+    T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+> ::mpc_runtime::__private::Kernels<T, 1usize, 4usize, 4usize, 0usize>
+for DoubleIntegratorKernels<T> {
+    type State = DoubleIntegratorState<T>;
+    type Reference = DoubleIntegratorReference<T>;
+    type Params = DoubleIntegratorParams<T>;
+    type States = [[T; 2usize]; 20usize];
+    const LINEARIZATION_OPERATIONS: usize = DoubleIntegrator::GENERATED_OPERATIONS;
+    const GRADIENT_OPERATIONS: usize = DoubleIntegrator::GRADIENT_OPERATIONS;
+    const OBJECTIVE_OPERATIONS: usize = DoubleIntegrator::OBJECTIVE_OPERATIONS;
+    fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 4usize, 0usize>) {
+        qp.h[0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(9.732500000000009);
+        qp.h[1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(8.918000000000008);
+        qp.h[0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(8.918000000000008);
+        qp.h[1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(8.572000000000008);
+        qp.h[2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(8.305500000000007);
+        qp.h[0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(8.305500000000007);
+        qp.h[2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(7.806500000000007);
+        qp.h[1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(7.806500000000007);
+        qp.h[2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(7.507500000000007);
+        qp.h[3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(59.10900000000003);
+        qp.h[0usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(59.10900000000003);
+        qp.h[3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(55.87900000000002);
+        qp.h[1usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(55.87900000000002);
+        qp.h[3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
             52.649000000000015,
         );
-        self.qp.h[2usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[2usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
             52.649000000000015,
         );
-        self.qp.h[3usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[3usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
             408.38699999999994,
         );
     }
-    /// Forgets the previous solution: the next solve starts cold, from zero moves.
-    pub fn reset(&mut self) {
-        self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 4usize];
-        self.start = [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 4usize];
-        self.solver.reset();
-    }
-    ///The moves of the last successful solve.
-    pub fn moves(&self) -> [DoubleIntegratorInput<T>; 4usize] {
-        self.moves.map(DoubleIntegratorInput::from_array)
-    }
-    ///The moves the next solve would start from (a linear model's solve does not use them): the last answer's, or what [`Self::set_moves`] set.
-    pub fn start_moves(&self) -> [DoubleIntegratorInput<T>; 4usize] {
-        self.start.map(DoubleIntegratorInput::from_array)
-    }
-    ///Sets the moves the next solve starts from (a linear model's solve does not use them).
-    pub fn set_moves(&mut self, moves: &[DoubleIntegratorInput<T>; 4usize]) {
-        self.start = moves.map(|m| m.to_array());
-    }
-    /// The QP of the last linearisation (the tests compare it with the witness's); after
-    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
-    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 4usize, 0usize> {
-        &self.qp
-    }
-    /// The QP a solve would build at `moves`: the model linearised and condensed along
-    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
-    /// at the iterate before its answer when it stopped on the gradient alone).
-    /// Changes the linearisation, not the moves or the warm start.
-    pub fn qp_at(
-        &mut self,
-        state: &DoubleIntegratorState<T>,
-        moves: &[[T; 1usize]; 4usize],
-        reference: &DoubleIntegratorReference<T>,
-        params: &DoubleIntegratorParams<T>,
-    ) -> Result<
-        &::mpc_runtime::qp::QpProblem<T, 4usize, 0usize>,
-        ::mpc_runtime::mpc::SolveError,
-    > {
-        Self::check(state, reference, params)?;
-        self.ubar.copy_from_slice(moves.as_flattened());
-        self.linearize_at(state, reference, params)?;
-        Ok(&self.qp)
-    }
-    /// `Err` for a non-finite argument.
     fn check(
         state: &DoubleIntegratorState<T>,
         reference: &DoubleIntegratorReference<T>,
@@ -456,14 +380,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
         }
         Ok(())
     }
-    /// Simulates and linearises the model along the nominal moves `self.ubar`,
-    /// evaluates the penalties, condenses, and sets the QP's bounds; returns the
-    /// objective of the nominal moves, [`Self::objective`]'s sums in its order, from
-    /// the values the linearisation computes anyway (the SQP's line search needs no
-    /// other pass at a point it linearises).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    fn linearize_at(
+    fn linearize(
         &mut self,
+        moves: &[[T; 1usize]; 4usize],
         state: &DoubleIntegratorState<T>,
         reference: &DoubleIntegratorReference<T>,
         params: &DoubleIntegratorParams<T>,
@@ -478,8 +397,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
         let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..20usize {
-            let m = k.min(3usize);
-            let u: [T; 1usize] = ::core::array::from_fn(|i| self.ubar[m * 1usize + i]);
+            let u = moves[k.min(3usize)];
             let next = DoubleIntegrator::step(&self.xbar[k], &u, &p);
             let (obs, obs_jac) = DoubleIntegrator::observe(&next, &p);
             finite_model = finite_model & finite(&next) & finite(&obs)
@@ -488,7 +406,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
             cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(1.0) * e * e;
-            if k + 1 == 20usize {
+            if k == 19usize {
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += <T as ::mpc_runtime::Scalar>::constant(50.0) * e * e;
             }
@@ -496,9 +414,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
             self.obs_jac[k] = obs_jac;
             self.xbar[k + 1] = next;
         }
-        let moves: [[T; 1usize]; 4usize] = ::core::array::from_fn(|j| ::core::array::from_fn(|
-            i|
-        self.ubar[j * 1usize + i]));
         for j in 0..4usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
@@ -510,11 +425,21 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
         if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
+        Ok(cost)
+    }
+    fn condense(
+        &mut self,
+        qp: &mut ::mpc_runtime::qp::QpProblem<T, 4usize, 0usize>,
+        moves: &[[T; 1usize]; 4usize],
+        reference: &DoubleIntegratorReference<T>,
+    ) {
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
         {
-            let c0: T = self.ubar[0usize];
-            let c1: T = self.ubar[1usize];
-            let c2: T = self.ubar[2usize];
-            let c3: T = self.ubar[3usize];
+            let c0: T = moves[0usize][0usize];
+            let c1: T = moves[1usize][0usize];
+            let c2: T = moves[2usize][0usize];
+            let c3: T = moves[3usize][0usize];
             let c4: T = uref[0usize];
             let c9: T = c4 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
             let c10: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.2);
@@ -988,226 +913,44 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
             let c1160: T = c1095
                 * <T as ::mpc_runtime::Scalar>::constant(144.49999999999997);
             let c1161: T = c1130 + c1160;
-            self.qp.g[0usize] = c1140;
-            self.qp.g[1usize] = c1145;
-            self.qp.g[2usize] = c1152;
-            self.qp.g[3usize] = c1161;
+            qp.g[0usize] = c1140;
+            qp.g[1usize] = c1145;
+            qp.g[2usize] = c1152;
+            qp.g[3usize] = c1161;
         }
-        for a in 0..4usize {
-            let mut s = <T as ::mpc_runtime::Real>::ZERO;
-            for b in 0..4usize {
-                s += self.qp.h[a][b] * self.ubar[b];
-            }
-            self.qp.g[a] -= s;
-        }
-        let mut lo = [-<T as ::mpc_runtime::Real>::INFINITY; 1usize];
-        let mut hi = [<T as ::mpc_runtime::Real>::INFINITY; 1usize];
-        lo[0usize] = ::mpc_runtime::Real::max(
-            lo[0usize],
-            <T as ::mpc_runtime::Scalar>::constant(-1.0),
-        );
-        hi[0usize] = ::mpc_runtime::Real::min(
-            hi[0usize],
-            <T as ::mpc_runtime::Scalar>::constant(1.0),
-        );
+    }
+    fn bounds(
+        &self,
+        qp: &mut ::mpc_runtime::qp::QpProblem<T, 4usize, 0usize>,
+        reference: &DoubleIntegratorReference<T>,
+        params: &DoubleIntegratorParams<T>,
+    ) {
+        let p = params.scalars();
+        let uprev = reference.previous_input.to_array();
+        let lo: [T; 1usize] = [<T as ::mpc_runtime::Scalar>::constant(-1.0)];
+        let hi: [T; 1usize] = [<T as ::mpc_runtime::Scalar>::constant(1.0)];
         for j in 0..4usize {
             for i in 0..1usize {
-                self.qp.lb[j * 1usize + i] = lo[i];
-                self.qp.ub[j * 1usize + i] = hi[i];
+                qp.lb[j * 1usize + i] = lo[i];
+                qp.ub[j * 1usize + i] = hi[i];
             }
         }
-        Ok(cost)
     }
-    /// The QP's point for the nominal moves: the moves and the smallest slacks that
-    /// hold the soft rows (the violations).
-    fn nominal_point(&self) -> [T; 4usize] {
-        let mut z = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
-        z[..4usize].copy_from_slice(&self.ubar);
-        z
-    }
-    /// The scaled KKT residual of the current linearisation's point (`nominal_point`)
-    /// with the multipliers `y_bounds`, `y_rows` (convention `Hz + g + y_b + A'y_r
-    /// = 0`): stationarity and complementarity over `max(1, |grad|)`, and the
-    /// violation of the increment rows. The QP models the objective exactly to first
-    /// order, so this is the problem's own KKT residual.
-    #[allow(clippy::all)]
-    fn kkt_residual(
-        &self,
-        z: &[T; 4usize],
-        y_bounds: &[T; 4usize],
-        y_rows: &[T; 0usize],
-    ) -> T {
-        let hz = self.qp.hessian_times(z);
-        let grad: [T; 4usize] = ::core::array::from_fn(|i| hz[i] + self.qp.g[i]);
-        self.kkt_residual_with(&grad, z, y_bounds, y_rows)
-    }
-    /// [`Self::kkt_residual`] with the objective's gradient `grad` at `z` given.
-    #[allow(clippy::all)]
-    fn kkt_residual_with(
-        &self,
-        grad: &[T; 4usize],
-        z: &[T; 4usize],
-        y_bounds: &[T; 4usize],
-        y_rows: &[T; 0usize],
-    ) -> T {
-        let mut grad_norm = <T as ::mpc_runtime::Real>::ONE;
-        let mut stat = <T as ::mpc_runtime::Real>::ZERO;
-        let mut compl = <T as ::mpc_runtime::Real>::ZERO;
-        let mut primal = <T as ::mpc_runtime::Real>::ZERO;
-        let mut residual: [T; 4usize] = ::core::array::from_fn(|i| {
-            grad[i] + y_bounds[i]
-        });
-        self.qp.add_rows_transpose_times(y_rows, &mut residual);
-        for i in 0..4usize {
-            let gi = grad[i];
-            grad_norm = ::mpc_runtime::Real::max(
-                grad_norm,
-                ::mpc_runtime::Real::abs(gi),
-            );
-            stat = ::mpc_runtime::Real::max(stat, ::mpc_runtime::Real::abs(residual[i]));
-            let (lb, ub, y) = (self.qp.lb[i], self.qp.ub[i], y_bounds[i]);
-            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(ub)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    y
-                        * ::mpc_runtime::Real::max(
-                            ub - z[i],
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lb)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    -y
-                        * ::mpc_runtime::Real::max(
-                            z[i] - lb,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            primal = ::mpc_runtime::Real::max(
-                primal,
-                ::mpc_runtime::Real::max(lb - z[i], z[i] - ub),
-            );
-        }
-        let values = self.qp.rows_times(z);
-        for r in 0..0usize {
-            let (lo, hi, y, v) = (self.qp.lba[r], self.qp.uba[r], y_rows[r], values[r]);
-            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(hi)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    y
-                        * ::mpc_runtime::Real::max(
-                            hi - v,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lo)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    -y
-                        * ::mpc_runtime::Real::max(
-                            v - lo,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-        }
-        for r in 0usize..0usize {
-            let (lo, hi, v) = (self.qp.lba[r], self.qp.uba[r], values[r]);
-            primal = ::mpc_runtime::Real::max(
-                primal,
-                ::mpc_runtime::Real::max(lo - v, v - hi),
-            );
-        }
-        ::mpc_runtime::Real::max(
-            ::mpc_runtime::Real::max(stat, compl) / grad_norm,
-            primal,
-        )
-    }
-    /// The objective of `moves` from `state`: the cost of the declared problem with
-    /// the model simulated, the soft bounds' slacks at their smallest (the
-    /// violations), and the penalties summed over their arrays' entries.
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    pub fn objective(
-        state: &DoubleIntegratorState<T>,
-        moves: &[[T; 1usize]; 4usize],
-        reference: &DoubleIntegratorReference<T>,
-        params: &DoubleIntegratorParams<T>,
-    ) -> T {
-        Self::predict(state, moves, reference, params).0
-    }
-    /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
-    /// that `objective` alone stores none).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    #[inline(always)]
-    fn predict(
-        state: &DoubleIntegratorState<T>,
-        moves: &[[T; 1usize]; 4usize],
-        reference: &DoubleIntegratorReference<T>,
-        params: &DoubleIntegratorParams<T>,
-    ) -> (T, [[T; 2usize]; 20usize]) {
+    fn increment_limits(params: &DoubleIntegratorParams<T>) -> [(T, T); 1usize] {
         let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut x = state.to_array();
-        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize];
-        for k in 0..20usize {
-            x = DoubleIntegrator::step(&x, &moves[k.min(3usize)], &p);
-            states[k] = x;
-            let obs = DoubleIntegrator::observed(&x, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(1.0) * e * e;
-            if k + 1 == 20usize {
-                let e = obs[0usize] - reference.track[k][0usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(50.0) * e * e;
-            }
-        }
-        for j in 0..4usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
-        }
-        (cost, states)
+        let (lo, hi): ([T; 1usize], [T; 1usize]) = (
+            [-<T as ::mpc_runtime::Real>::INFINITY],
+            [<T as ::mpc_runtime::Real>::INFINITY],
+        );
+        ::core::array::from_fn(|i| (lo[i], hi[i]))
     }
-    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
-    /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack), by the adjoint: one pass simulating `moves` with
-    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
-    /// gradient back. Overwrites the controller's linearisation (not its moves).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    pub fn objective_gradient(
-        &mut self,
-        state: &DoubleIntegratorState<T>,
-        moves: &[[T; 1usize]; 4usize],
-        reference: &DoubleIntegratorReference<T>,
-        params: &DoubleIntegratorParams<T>,
-    ) -> Result<[T; 4usize], ::mpc_runtime::mpc::SolveError> {
-        Self::check(state, reference, params)?;
-        self.value_and_gradient(state, moves, reference, params).map(|(_, g)| g)
-    }
-    /// [`Self::objective`] and [`Self::objective_gradient`] in one pass (the
-    /// arguments checked by the caller).
-    #[allow(clippy::all, unused_variables, unused_mut)]
     fn value_and_gradient(
         &mut self,
-        state: &DoubleIntegratorState<T>,
         moves: &[[T; 1usize]; 4usize],
+        state: &DoubleIntegratorState<T>,
         reference: &DoubleIntegratorReference<T>,
         params: &DoubleIntegratorParams<T>,
-    ) -> Result<(T, [T; 4usize]), ::mpc_runtime::mpc::SolveError> {
+    ) -> Result<(T, [[T; 1usize]; 4usize]), ::mpc_runtime::mpc::SolveError> {
         let finite = |v: &[T]| {
             v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
         };
@@ -1229,7 +972,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
             cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(1.0) * e * e;
-            if k + 1 == 20usize {
+            if k == 19usize {
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += <T as ::mpc_runtime::Scalar>::constant(50.0) * e * e;
             }
@@ -1253,7 +996,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
             dy[1usize]
                 += <T as ::mpc_runtime::Scalar>::constant(2.0)
                     * (obs[1usize] - reference.track[k][1usize]);
-            if k + 1 == 20usize {
+            if k == 19usize {
                 dy[0usize]
                     += <T as ::mpc_runtime::Scalar>::constant(100.0)
                         * (obs[0usize] - reference.track[k][0usize]);
@@ -1325,183 +1068,199 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
-        Ok((cost, grad))
+        Ok((
+            cost,
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 1usize + i])),
+        ))
+    }
+    #[inline(always)]
+    fn predict(
+        moves: &[[T; 1usize]; 4usize],
+        state: &DoubleIntegratorState<T>,
+        reference: &DoubleIntegratorReference<T>,
+        params: &DoubleIntegratorParams<T>,
+    ) -> (T, [[T; 2usize]; 20usize]) {
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut x = state.to_array();
+        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize];
+        for k in 0..20usize {
+            x = DoubleIntegrator::step(&x, &moves[k.min(3usize)], &p);
+            states[k] = x;
+            let obs = DoubleIntegrator::observed(&x, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            let e = obs[1usize] - reference.track[k][1usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(1.0) * e * e;
+            if k == 19usize {
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += <T as ::mpc_runtime::Scalar>::constant(50.0) * e * e;
+            }
+        }
+        for j in 0..4usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+        }
+        (cost, states)
+    }
+    fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, 4usize>> {
+        Some(&self.factor)
+    }
+    fn states(&self) -> [[T; 2usize]; 20usize] {
+        ::core::array::from_fn(|k| self.xbar[k + 1])
+    }
+}
+impl DoubleIntegrator {
+    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+    /// derivatives, condensing), counted in the macro (a penalty over an array for
+    /// one entry).
+    pub const GENERATED_OPERATIONS: usize = 466usize;
+    /// Arithmetic operations of one adjoint gradient with the objective (the
+    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+    pub const GRADIENT_OPERATIONS: usize = 632usize;
+    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+    pub const OBJECTIVE_OPERATIONS: usize = 264usize;
+    /// Whether the condensing code is unrolled over the stages (else a loop).
+    pub const UNROLLED: bool = true;
+    /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`.
+    #[allow(clippy::all)]
+    const FACTOR: [[f64; 4usize]; 4usize] = [
+        [0.32054410459401983f64, 0f64, 0f64, 0f64],
+        [-1.4482080674807256f64, 1.5804760054671632f64, 0f64, 0f64],
+        [-0.7110768392107998f64, -0.8608060897520485f64, 1.7575370593014121f64, 0f64],
+        [
+            -0.07255723281631524f64,
+            -0.3689224592025113f64,
+            -0.7005320530328006f64,
+            0.16604041222177188f64,
+        ],
+    ];
+}
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for DoubleIntegrator<T> {
+    fn default() -> Self {
+        Self {
+            solver: ::mpc_runtime::__private::Solver::new(
+                DoubleIntegratorKernels::default(),
+            ),
+        }
+    }
+}
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
+    /// Forgets the previous solution: the next solve starts cold, from zero moves.
+    pub fn reset(&mut self) {
+        self.solver.reset();
+    }
+    /// The moves of the last successful solve.
+    pub fn moves(&self) -> [DoubleIntegratorInput<T>; 4usize] {
+        self.solver.moves().map(DoubleIntegratorInput::from_array)
+    }
+    ///The moves the next solve would start from (a linear model's solve does not use them): the last answer's, or what [`Self::set_moves`] set.
+    pub fn start_moves(&self) -> [DoubleIntegratorInput<T>; 4usize] {
+        self.solver.start_moves().map(DoubleIntegratorInput::from_array)
+    }
+    ///Sets the moves the next solve starts from (a linear model's solve does not use them).
+    pub fn set_moves(&mut self, moves: &[DoubleIntegratorInput<T>; 4usize]) {
+        self.solver.set_start(moves.map(|m| m.to_array()));
+    }
+    /// The QP of the last linearisation (the tests compare it with the witness's); after
+    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 4usize, 0usize> {
+        self.solver.qp()
+    }
+    /// The QP a solve would build at `moves`: the model linearised and condensed along
+    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+    /// at the iterate before its answer when it stopped on the gradient alone).
+    /// Changes the linearisation, not the moves or the warm start.
+    pub fn qp_at(
+        &mut self,
+        state: &DoubleIntegratorState<T>,
+        moves: &[[T; 1usize]; 4usize],
+        reference: &DoubleIntegratorReference<T>,
+        params: &DoubleIntegratorParams<T>,
+    ) -> Result<
+        &::mpc_runtime::qp::QpProblem<T, 4usize, 0usize>,
+        ::mpc_runtime::mpc::SolveError,
+    > {
+        self.solver.qp_at(moves, state, reference, params)
+    }
+    /// The objective of `moves` from `state`: the cost of the declared problem with
+    /// the model simulated, the soft bounds' slacks at their smallest (the
+    /// violations), and the penalties summed over their arrays' entries.
+    pub fn objective(
+        state: &DoubleIntegratorState<T>,
+        moves: &[[T; 1usize]; 4usize],
+        reference: &DoubleIntegratorReference<T>,
+        params: &DoubleIntegratorParams<T>,
+    ) -> T {
+        <DoubleIntegratorKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            1usize,
+            4usize,
+            4usize,
+            0usize,
+        >>::predict(moves, state, reference, params)
+            .0
+    }
+    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+    /// where the objective is differentiable (a soft bound exactly at its limit takes
+    /// the side without its slack), by the adjoint: one pass simulating `moves` with
+    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+    /// gradient back. Overwrites the controller's linearisation (not its moves).
+    pub fn objective_gradient(
+        &mut self,
+        state: &DoubleIntegratorState<T>,
+        moves: &[[T; 1usize]; 4usize],
+        reference: &DoubleIntegratorReference<T>,
+        params: &DoubleIntegratorParams<T>,
+    ) -> Result<[T; 4usize], ::mpc_runtime::mpc::SolveError> {
+        <DoubleIntegratorKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            1usize,
+            4usize,
+            4usize,
+            0usize,
+        >>::check(state, reference, params)?;
+        let (_, grad) = <DoubleIntegratorKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            1usize,
+            4usize,
+            4usize,
+            0usize,
+        >>::value_and_gradient(
+            &mut self.solver.kernels,
+            moves,
+            state,
+            reference,
+            params,
+        )?;
+        Ok(::core::array::from_fn(|c| grad[c / 1usize][c % 1usize]))
     }
     ///Solves one step: solves the QP of the linear model exactly. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    #[allow(clippy::all, unused_variables, unused_mut)]
     pub fn solve(
         &mut self,
         state: &DoubleIntegratorState<T>,
         reference: &DoubleIntegratorReference<T>,
         params: &DoubleIntegratorParams<T>,
     ) -> Result<DoubleIntegratorStep<T>, ::mpc_runtime::mpc::SolveError> {
-        use ::mpc_runtime::mpc::SolveError;
-        Self::check(state, reference, params)?;
-        let warm = self.solver.warm_start();
-        self.ubar.copy_from_slice(self.start.as_flattened());
-        let mut merit = self.linearize_at(state, reference, params)?;
-        let mut operations = DoubleIntegrator::GENERATED_OPERATIONS;
-        let to_moves = |u: &[T; 4usize]| -> [[T; 1usize]; 4usize] {
-            ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * 1usize + i]))
-        };
-        let mut iterations = 0;
-        let mut qp_iterations = 0;
-        let mut qp_operations = 0;
-        let mut step_length = <T as ::mpc_runtime::Real>::ONE;
-        let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
-        let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
-        let mut converged = false;
-        loop {
-            if false && iterations > 0 {
-                let z0 = self.nominal_point();
-                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                if kkt <= <T as ::mpc_runtime::Scalar>::constant(0.0) {
-                    converged = true;
-                    break;
-                }
-            }
-            if iterations == 1usize {
-                break;
-            }
-            let solution = *self
-                .solver
-                .solve_factored(
-                    &self.qp,
-                    &self.factor,
-                    ::mpc_runtime::qp::Start::Previous,
-                );
-            qp_operations += self.solver.operations();
-            qp_iterations += solution.iterations;
-            if let Some(e) = SolveError::from_qp(solution.status) {
-                if iterations == 0 {
-                    return Err(e);
-                }
-                break;
-            }
-            let qp_converged = solution.status == ::mpc_runtime::qp::QpStatus::Solved;
-            max_row_violation = solution.max_row_violation;
-            self.z = solution.z;
-            self.y_bounds = solution.y_bounds;
-            self.y_rows = solution.y_rows;
-            let qp_objective = solution.objective;
-            iterations += 1;
-            if !false {
-                let z0 = self.nominal_point();
-                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                for c in 0..4usize {
-                    self.ubar[c] = self.z[c];
-                }
-                converged = qp_converged;
-                break;
-            }
-            let z0 = self.nominal_point();
-            let predicted = self.qp.objective(&z0) - qp_objective;
-            let small = T::from_f64(1e-12)
-                * (<T as ::mpc_runtime::Real>::ONE + ::mpc_runtime::Real::abs(merit));
-            let start = self.ubar;
-            let enough = |trial_merit: T, alpha: T| {
-                trial_merit <= merit - T::from_f64(1e-4) * alpha * predicted
-                    || predicted <= small
-            };
-            let mut alpha = <T as ::mpc_runtime::Real>::ONE;
-            let mut trial: [T; 4usize] = ::core::array::from_fn(|c| self.z[c]);
-            self.ubar = trial;
-            let full = self.linearize_at(state, reference, params);
-            operations += DoubleIntegrator::GENERATED_OPERATIONS;
-            let mut trial_merit = full.unwrap_or(<T as ::mpc_runtime::Real>::INFINITY);
-            let mut linearised = full.is_ok();
-            if !enough(trial_merit, alpha) {
-                linearised = false;
-                for _ in 1..30 {
-                    alpha = alpha * T::from_f64(0.5);
-                    for c in 0..4usize {
-                        trial[c] = start[c] + alpha * (self.z[c] - start[c]);
-                    }
-                    trial_merit = Self::objective(
-                        state,
-                        &to_moves(&trial),
-                        reference,
-                        params,
-                    );
-                    operations += DoubleIntegrator::OBJECTIVE_OPERATIONS;
-                    if enough(trial_merit, alpha) {
-                        break;
-                    }
-                }
-            }
-            step_length = alpha;
-            self.ubar = trial;
-            merit = trial_merit;
-            if !linearised {
-                operations += DoubleIntegrator::GENERATED_OPERATIONS;
-                if self.linearize_at(state, reference, params).is_err() {
-                    self.solver.restore_warm_start(&warm);
-                    return Err(SolveError::ModelNonFinite);
-                }
-            }
-        }
-        let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
-        {
-            let p = params.scalars();
-            for j in 0..4usize {
-                for i in 0..1usize {
-                    let v = j * 1usize + i;
-                    let (mut lo, mut hi) = (self.qp.lb[v], self.qp.ub[v]);
-                    self.moves[j][i] = ::mpc_runtime::Real::min(
-                        ::mpc_runtime::Real::max(self.ubar[v], lo),
-                        hi,
-                    );
-                    bound_projection = ::mpc_runtime::Real::max(
-                        bound_projection,
-                        ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
-                    );
-                }
-            }
-        }
-        let projected = bound_projection != <T as ::mpc_runtime::Real>::ZERO || !false;
-        let mut states: [DoubleIntegratorState<T>; 20usize] = ::core::array::from_fn(|k| DoubleIntegratorState::from_array(
-            self.xbar[k + 1],
-        ));
-        let mut objective = merit;
-        if projected {
-            operations += DoubleIntegrator::OBJECTIVE_OPERATIONS;
-            let (value, predicted) = Self::predict(
-                state,
-                &self.moves,
-                reference,
-                params,
-            );
-            objective = value;
-            states = predicted.map(DoubleIntegratorState::from_array);
-        }
-        let slacks: [T; 0usize] = if false {
-            let z0 = self.nominal_point();
-            ::core::array::from_fn(|s| z0[4usize + s])
-        } else {
-            ::core::array::from_fn(|s| self.z[4usize + s])
-        };
-        self.start = self.moves;
-        ::mpc_runtime::mpc::WarmStart::Shift.apply(&mut self.start);
-        let status = if converged {
-            ::mpc_runtime::mpc::Status::Converged
-        } else {
-            ::mpc_runtime::mpc::Status::MaxIterations
-        };
-        Ok(DoubleIntegratorStep {
-            input: DoubleIntegratorInput::from_array(self.moves[0]),
-            moves: self.moves.map(DoubleIntegratorInput::from_array),
-            states,
-            slacks,
-            objective,
-            iterations,
-            qp_iterations,
-            kkt_residual: kkt,
-            step_length,
-            status,
-            max_row_violation,
-            bound_projection,
-            operations: operations + qp_operations,
-        })
+        self.solver
+            .solve_once(::mpc_runtime::mpc::WarmStart::Shift, state, reference, params)
+            .map(::mpc_runtime::__private::step)
     }
 }
 #[allow(clippy::identity_op)]
@@ -1568,9 +1327,12 @@ for DoubleIntegrator<T> {
         if moves.len() != 4usize {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
-        self.start = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
-            moves[j * 1usize + i]
-        }));
+        self.solver
+            .set_start(
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    moves[j * 1usize + i]
+                })),
+            );
         Ok(())
     }
     fn reset(&mut self) {

@@ -7,20 +7,16 @@
 ///The controller's workspace: its QP (48 variables, 45 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`MassSpring::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct MassSpring<T = f64> {
-    qp: ::mpc_runtime::qp::QpProblem<T, 48usize, 45usize>,
-    solver: ::mpc_runtime::qp::SoftQpSolver<T, 48usize, 3usize, 45usize>,
-    factor: ::mpc_runtime::qp::QpFactor<T, 48usize>,
-    moves: [[T; 1usize]; 3usize],
-    start: [[T; 1usize]; 3usize],
-    ubar: [T; 3usize],
-    xbar: [[T; 2usize]; 16usize],
-    jac: [[T; 0usize]; 15usize],
-    obs: [[T; 3usize]; 15usize],
-    obs_jac: [[T; 0usize]; 15usize],
-    offset: [T; 45usize],
-    z: [T; 48usize],
-    y_bounds: [T; 48usize],
-    y_rows: [T; 45usize],
+    solver: ::mpc_runtime::__private::Solver<
+        T,
+        MassSpringKernels<T>,
+        ::mpc_runtime::qp::SoftQpSolver<T, 48usize, 3usize, 45usize>,
+        1usize,
+        3usize,
+        3usize,
+        48usize,
+        45usize,
+    >,
 }
 ///The states of [`MassSpring`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -44,6 +40,14 @@ impl<S: Copy> MassSpringState<S> {
         }
     }
 }
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for MassSpringState<S> {
+    fn to_array(&self) -> [S; 2usize] {
+        MassSpringState::to_array(self)
+    }
+    fn from_array(values: [S; 2usize]) -> Self {
+        MassSpringState::from_array(values)
+    }
+}
 ///The inputs of [`MassSpring`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct MassSpringInput<S = f64> {
@@ -59,6 +63,14 @@ impl<S: Copy> MassSpringInput<S> {
     #[allow(unused_variables)]
     pub fn from_array(values: [S; 1usize]) -> Self {
         Self { f: values[0usize] }
+    }
+}
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 1usize> for MassSpringInput<S> {
+    fn to_array(&self) -> [S; 1usize] {
+        MassSpringInput::to_array(self)
+    }
+    fn from_array(values: [S; 1usize]) -> Self {
+        MassSpringInput::from_array(values)
     }
 }
 ///The run-time parameters of [`MassSpring`], given at each solve.
@@ -329,6 +341,1320 @@ impl<T> ::mpc_runtime::mpc::Model for MassSpring<T> {
         let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
         let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
         panic!("{} has no penalty {j}", "MassSpring")
+    }
+}
+///The kernels of [`MassSpring`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct MassSpringKernels<T> {
+    xbar: [[T; 2usize]; 16usize],
+    jac: [[T; 0usize]; 15usize],
+    obs: [[T; 3usize]; 15usize],
+    obs_jac: [[T; 0usize]; 15usize],
+    offset: [T; 45usize],
+    factor: ::mpc_runtime::qp::QpFactor<T, 48usize>,
+}
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for MassSpringKernels<T> {
+    fn default() -> Self {
+        Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 16usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 45usize],
+            factor: ::mpc_runtime::__private::factor_from_rows_of_l_inv(
+                MassSpring::FACTOR
+                    .map(|row| row.map(<T as ::mpc_runtime::Real>::from_f64)),
+            ),
+        }
+    }
+}
+#[allow(clippy::all, unused_variables, unused_mut)]
+impl<
+    T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+> ::mpc_runtime::__private::Kernels<T, 1usize, 3usize, 48usize, 45usize>
+for MassSpringKernels<T> {
+    type State = MassSpringState<T>;
+    type Reference = MassSpringReference<T>;
+    type Params = MassSpringParams<T>;
+    type States = [[T; 2usize]; 15usize];
+    const LINEARIZATION_OPERATIONS: usize = MassSpring::GENERATED_OPERATIONS;
+    const GRADIENT_OPERATIONS: usize = MassSpring::GRADIENT_OPERATIONS;
+    const OBJECTIVE_OPERATIONS: usize = MassSpring::OBJECTIVE_OPERATIONS;
+    fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 48usize, 45usize>) {
+        qp.h[0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.2299894135427755,
+        );
+        qp.h[1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.062429584842613246,
+        );
+        qp.h[0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.062429584842613246,
+        );
+        qp.h[1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.21589561686645614,
+        );
+        qp.h[2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.3984884625558537,
+        );
+        qp.h[0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.3984884625558537,
+        );
+        qp.h[2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.3532571117088281,
+        );
+        qp.h[1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.3532571117088281,
+        );
+        qp.h[2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(2.156340594777892);
+        qp.a[0usize + 0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.04975);
+        qp.a[0usize + 0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[0usize + 0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[15usize + 0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.04975);
+        qp.a[15usize + 0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[15usize + 0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[30usize + 0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0012500000000000002,
+        );
+        qp.a[30usize + 0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[30usize + 0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[0usize + 1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0486356,
+        );
+        qp.a[0usize + 1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.04975);
+        qp.a[0usize + 1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[15usize + 1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0486356,
+        );
+        qp.a[15usize + 1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.04975);
+        qp.a[15usize + 1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[30usize + 1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.006198562500000001,
+        );
+        qp.a[30usize + 1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0012500000000000002,
+        );
+        qp.a[30usize + 1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[0usize + 2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.047298578575625,
+        );
+        qp.a[0usize + 2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0486356,
+        );
+        qp.a[0usize + 2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.04975);
+        qp.a[15usize + 2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.047298578575625,
+        );
+        qp.a[15usize + 2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0486356,
+        );
+        qp.a[15usize + 2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.04975);
+        qp.a[30usize + 2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.011030056496875003,
+        );
+        qp.a[30usize + 2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.006198562500000001,
+        );
+        qp.a[30usize + 2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0012500000000000002,
+        );
+        qp.a[0usize + 3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.045749468328031,
+        );
+        qp.a[0usize + 3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.047298578575625,
+        );
+        qp.a[0usize + 3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0983856,
+        );
+        qp.a[15usize + 3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.045749468328031,
+        );
+        qp.a[15usize + 3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.047298578575625,
+        );
+        qp.a[15usize + 3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0983856,
+        );
+        qp.a[30usize + 3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.015722477494528597,
+        );
+        qp.a[30usize + 3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.011030056496875003,
+        );
+        qp.a[30usize + 3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.007448562500000001,
+        );
+        qp.a[0usize + 4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.04399967381754035,
+        );
+        qp.a[0usize + 4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.045749468328031,
+        );
+        qp.a[0usize + 4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.145684178575625,
+        );
+        qp.a[15usize + 4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.04399967381754035,
+        );
+        qp.a[15usize + 4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.045749468328031,
+        );
+        qp.a[15usize + 4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.145684178575625,
+        );
+        qp.a[30usize + 4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.02025489649629952,
+        );
+        qp.a[30usize + 4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.015722477494528597,
+        );
+        qp.a[30usize + 4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.018478618996875005,
+        );
+        qp.a[0usize + 5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.042061399615608466,
+        );
+        qp.a[0usize + 5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.04399967381754035,
+        );
+        qp.a[0usize + 5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.191433646903656,
+        );
+        qp.a[15usize + 5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.042061399615608466,
+        );
+        qp.a[15usize + 5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.04399967381754035,
+        );
+        qp.a[15usize + 5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.191433646903656,
+        );
+        qp.a[30usize + 5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.024607545420524412,
+        );
+        qp.a[30usize + 5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.02025489649629952,
+        );
+        qp.a[30usize + 5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0342010964914036,
+        );
+        qp.a[0usize + 6usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.039947575629067256,
+        );
+        qp.a[0usize + 6usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.042061399615608466,
+        );
+        qp.a[0usize + 6usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.23543332072119638,
+        );
+        qp.a[15usize + 6usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.039947575629067256,
+        );
+        qp.a[15usize + 6usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.042061399615608466,
+        );
+        qp.a[15usize + 6usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.23543332072119638,
+        );
+        qp.a[30usize + 6usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0287618952505018,
+        );
+        qp.a[30usize + 6usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.024607545420524412,
+        );
+        qp.a[30usize + 6usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.05445599298770312,
+        );
+        qp.a[0usize + 7usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.03767178011580002,
+        );
+        qp.a[0usize + 7usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.039947575629067256,
+        );
+        qp.a[0usize + 7usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.27749472033680483,
+        );
+        qp.a[15usize + 7usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.03767178011580002,
+        );
+        qp.a[15usize + 7usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.039947575629067256,
+        );
+        qp.a[15usize + 7usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.27749472033680483,
+        );
+        qp.a[30usize + 7usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.032700726656530864,
+        );
+        qp.a[30usize + 7usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0287618952505018,
+        );
+        qp.a[30usize + 7usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.07906353840822754,
+        );
+        qp.a[0usize + 8usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.03524816081518844,
+        );
+        qp.a[0usize + 8usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.03767178011580002,
+        );
+        qp.a[0usize + 8usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.31744229596587215,
+        );
+        qp.a[15usize + 8usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.03524816081518844,
+        );
+        qp.a[15usize + 8usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.03767178011580002,
+        );
+        qp.a[15usize + 8usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.31744229596587215,
+        );
+        qp.a[30usize + 8usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0364081928697323,
+        );
+        qp.a[30usize + 8usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.032700726656530864,
+        );
+        qp.a[30usize + 8usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.10782543365872933,
+        );
+        qp.a[0usize + 9usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.032691354618678024,
+        );
+        qp.a[0usize + 9usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.03524816081518844,
+        );
+        qp.a[0usize + 9usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.35511407608167217,
+        );
+        qp.a[15usize + 9usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.032691354618678024,
+        );
+        qp.a[15usize + 9usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.03524816081518844,
+        );
+        qp.a[15usize + 9usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.35511407608167217,
+        );
+        qp.a[30usize + 9usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.039869874629756386,
+        );
+        qp.a[30usize + 9usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0364081928697323,
+        );
+        qp.a[30usize + 9usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.1405261603152602,
+        );
+        qp.a[0usize + 10usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0300164062056626,
+        );
+        qp.a[0usize + 10usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.032691354618678024,
+        );
+        qp.a[0usize + 10usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.3903622368968606,
+        );
+        qp.a[15usize + 10usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0300164062056626,
+        );
+        qp.a[15usize + 10usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.032691354618678024,
+        );
+        qp.a[15usize + 10usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.3903622368968606,
+        );
+        qp.a[30usize + 10usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.04307282707102766,
+        );
+        qp.a[30usize + 10usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.039869874629756386,
+        );
+        qp.a[30usize + 10usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.1769343531849925,
+        );
+        qp.a[0usize + 11usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.02723868606762921,
+        );
+        qp.a[0usize + 11usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0300164062056626,
+        );
+        qp.a[0usize + 11usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.4230535915155387,
+        );
+        qp.a[15usize + 11usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.02723868606762921,
+        );
+        qp.a[15usize + 11usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0300164062056626,
+        );
+        qp.a[15usize + 11usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.4230535915155387,
+        );
+        qp.a[30usize + 11usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0460056184546523,
+        );
+        qp.a[30usize + 11usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.04307282707102766,
+        );
+        qp.a[30usize + 11usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.2168042278147489,
+        );
+        qp.a[0usize + 12usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0243738083391799,
+        );
+        qp.a[0usize + 12usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.02723868606762921,
+        );
+        qp.a[0usize + 12usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.4530699977212013,
+        );
+        qp.a[15usize + 12usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0243738083391799,
+        );
+        qp.a[15usize + 12usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.02723868606762921,
+        );
+        qp.a[15usize + 12usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.4530699977212013,
+        );
+        qp.a[30usize + 12usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.04865836069531309,
+        );
+        qp.a[30usize + 12usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0460056184546523,
+        );
+        qp.a[30usize + 12usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.25987705488577656,
+        );
+        qp.a[0usize + 13usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.02143754884821442,
+        );
+        qp.a[0usize + 13usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0243738083391799,
+        );
+        qp.a[0usize + 13usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.48030868378883057,
+        );
+        qp.a[15usize + 13usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.02143754884821442,
+        );
+        qp.a[15usize + 13usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0243738083391799,
+        );
+        qp.a[15usize + 13usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.48030868378883057,
+        );
+        qp.a[30usize + 13usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.05102273167419235,
+        );
+        qp.a[30usize + 13usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.04865836069531309,
+        );
+        qp.a[30usize + 13usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.30588267334042885,
+        );
+        qp.a[0usize + 14usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.018445763789283615,
+        );
+        qp.a[0usize + 14usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.02143754884821442,
+        );
+        qp.a[0usize + 14usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.5046824921280104,
+        );
+        qp.a[15usize + 14usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.018445763789283615,
+        );
+        qp.a[15usize + 14usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.02143754884821442,
+        );
+        qp.a[15usize + 14usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.5046824921280104,
+        );
+        qp.a[30usize + 14usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.05309198936999694,
+        );
+        qp.a[30usize + 14usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.05102273167419235,
+        );
+        qp.a[30usize + 14usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.35454103403574194,
+        );
+        for k in 0..15usize {
+            let (v, r) = (3usize + 0usize + k, 0usize + k);
+            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(2.0);
+            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(100.0);
+            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
+        }
+        for k in 0..15usize {
+            let (v, r) = (3usize + 15usize + k, 15usize + k);
+            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(2.0);
+            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(100.0);
+            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(-1.0);
+        }
+        for k in 0..15usize {
+            let (v, r) = (3usize + 30usize + k, 30usize + k);
+            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
+            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(50.0);
+            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(-1.0);
+        }
+    }
+    fn check(
+        state: &MassSpringState<T>,
+        reference: &MassSpringReference<T>,
+        params: &MassSpringParams<T>,
+    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+        use ::mpc_runtime::mpc::{Argument, SolveError};
+        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        if !finite(&state.to_array()) {
+            return Err(SolveError::NonFinite(Argument::State));
+        }
+        if !reference.track.iter().all(|r| finite(r))
+            || !finite(&reference.input.to_array())
+        {
+            return Err(SolveError::NonFinite(Argument::Reference));
+        }
+        if !finite(&reference.previous_input.to_array()) {
+            return Err(SolveError::NonFinite(Argument::PreviousInput));
+        }
+        if !params.is_finite() {
+            return Err(SolveError::NonFinite(Argument::Params));
+        }
+        Ok(())
+    }
+    fn linearize(
+        &mut self,
+        moves: &[[T; 1usize]; 3usize],
+        state: &MassSpringState<T>,
+        reference: &MassSpringReference<T>,
+        params: &MassSpringParams<T>,
+    ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+        let finite = |v: &[T]| {
+            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+        };
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut finite_model = true;
+        self.xbar[0] = state.to_array();
+        for k in 0..15usize {
+            let u = moves[k.min(2usize)];
+            let next = MassSpring::step(&self.xbar[k], &u, &p);
+            let (obs, obs_jac) = MassSpring::observe(&next, &p);
+            finite_model = finite_model & finite(&next) & finite(&obs)
+                & finite(&obs_jac);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            let v = -p[1usize] - obs[1usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+            }
+            let v = obs[1usize] - p[1usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+            }
+            let v = obs[2usize] - <T as ::mpc_runtime::Scalar>::constant(1.5);
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(50.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(0.5) * v * v;
+            }
+            self.obs[k] = obs;
+            self.obs_jac[k] = obs_jac;
+            self.xbar[k + 1] = next;
+        }
+        for j in 0..3usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.05) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.01) * d * d;
+        }
+        if !finite_model {
+            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+        }
+        Ok(cost)
+    }
+    fn condense(
+        &mut self,
+        qp: &mut ::mpc_runtime::qp::QpProblem<T, 48usize, 45usize>,
+        moves: &[[T; 1usize]; 3usize],
+        reference: &MassSpringReference<T>,
+    ) {
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        {
+            let c0: T = moves[0usize][0usize];
+            let c1: T = moves[1usize][0usize];
+            let c2: T = moves[2usize][0usize];
+            let c3: T = uref[0usize];
+            let c4: T = uprev[0usize];
+            let c8: T = c3 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
+            let c10: T = c4 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
+            let c11: T = c8 + c10;
+            let c13: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.14);
+            let c14: T = c11 + c13;
+            let c15: T = c1 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
+            let c16: T = c14 + c15;
+            let c17: T = c0 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
+            let c18: T = c8 + c17;
+            let c19: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.14);
+            let c20: T = c18 + c19;
+            let c21: T = c2 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
+            let c22: T = c20 + c21;
+            let c23: T = c8 + c15;
+            let c24: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.12000000000000001);
+            let c25: T = c23 + c24;
+            let c32: T = self.obs[0usize][0usize];
+            let c33: T = self.obs[0usize][1usize];
+            let c34: T = self.obs[0usize][2usize];
+            let c36: T = reference.track[0usize][0usize];
+            let c39: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.04975);
+            let c40: T = c33 - c39;
+            let c42: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.0012500000000000002);
+            let c43: T = c34 - c42;
+            let c44: T = c32 - c36;
+            let c47: T = c44
+                * <T as ::mpc_runtime::Scalar>::constant(0.012500000000000002);
+            let c48: T = c16 + c47;
+            let c51: T = self.obs[1usize][0usize];
+            let c52: T = self.obs[1usize][1usize];
+            let c53: T = self.obs[1usize][2usize];
+            let c54: T = reference.track[1usize][0usize];
+            let c65: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.0486356);
+            let c66: T = c52 - c65;
+            let c67: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.04975);
+            let c68: T = c66 - c67;
+            let c70: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.006198562500000001);
+            let c71: T = c53 - c70;
+            let c72: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.0012500000000000002);
+            let c73: T = c71 - c72;
+            let c74: T = c51 - c54;
+            let c76: T = c74
+                * <T as ::mpc_runtime::Scalar>::constant(0.06198562500000001);
+            let c77: T = c48 + c76;
+            let c80: T = <T as ::mpc_runtime::Scalar>::constant(0.012500000000000002)
+                * c74;
+            let c81: T = c22 + c80;
+            let c84: T = self.obs[2usize][0usize];
+            let c85: T = self.obs[2usize][1usize];
+            let c86: T = self.obs[2usize][2usize];
+            let c87: T = reference.track[2usize][0usize];
+            let c100: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.047298578575625);
+            let c101: T = c85 - c100;
+            let c102: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.0486356);
+            let c103: T = c101 - c102;
+            let c104: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.04975);
+            let c105: T = c103 - c104;
+            let c107: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.011030056496875003);
+            let c108: T = c86 - c107;
+            let c109: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.006198562500000001);
+            let c110: T = c108 - c109;
+            let c111: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.0012500000000000002);
+            let c112: T = c110 - c111;
+            let c113: T = c84 - c87;
+            let c115: T = c113
+                * <T as ::mpc_runtime::Scalar>::constant(0.11030056496875003);
+            let c116: T = c77 + c115;
+            let c119: T = <T as ::mpc_runtime::Scalar>::constant(0.06198562500000001)
+                * c113;
+            let c120: T = c81 + c119;
+            let c123: T = <T as ::mpc_runtime::Scalar>::constant(0.012500000000000002)
+                * c113;
+            let c124: T = c25 + c123;
+            let c127: T = self.obs[3usize][0usize];
+            let c128: T = self.obs[3usize][1usize];
+            let c129: T = self.obs[3usize][2usize];
+            let c130: T = reference.track[3usize][0usize];
+            let c145: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.045749468328031);
+            let c146: T = c128 - c145;
+            let c147: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.047298578575625);
+            let c148: T = c146 - c147;
+            let c149: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.0983856);
+            let c150: T = c148 - c149;
+            let c153: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.015722477494528597);
+            let c154: T = c129 - c153;
+            let c155: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.011030056496875003);
+            let c156: T = c154 - c155;
+            let c157: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.007448562500000001);
+            let c158: T = c156 - c157;
+            let c159: T = c127 - c130;
+            let c161: T = c159
+                * <T as ::mpc_runtime::Scalar>::constant(0.15722477494528597);
+            let c162: T = c116 + c161;
+            let c165: T = <T as ::mpc_runtime::Scalar>::constant(0.11030056496875003)
+                * c159;
+            let c166: T = c120 + c165;
+            let c170: T = c159
+                * <T as ::mpc_runtime::Scalar>::constant(0.07448562500000001);
+            let c171: T = c124 + c170;
+            let c178: T = self.obs[4usize][0usize];
+            let c179: T = self.obs[4usize][1usize];
+            let c180: T = self.obs[4usize][2usize];
+            let c181: T = reference.track[4usize][0usize];
+            let c202: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.04399967381754035);
+            let c203: T = c179 - c202;
+            let c204: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.045749468328031);
+            let c205: T = c203 - c204;
+            let c206: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.145684178575625);
+            let c207: T = c205 - c206;
+            let c210: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.02025489649629952);
+            let c211: T = c180 - c210;
+            let c212: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.015722477494528597);
+            let c213: T = c211 - c212;
+            let c214: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.018478618996875005);
+            let c215: T = c213 - c214;
+            let c216: T = c178 - c181;
+            let c218: T = c216
+                * <T as ::mpc_runtime::Scalar>::constant(0.2025489649629952);
+            let c219: T = c162 + c218;
+            let c222: T = <T as ::mpc_runtime::Scalar>::constant(0.15722477494528597)
+                * c216;
+            let c223: T = c166 + c222;
+            let c227: T = c216
+                * <T as ::mpc_runtime::Scalar>::constant(0.18478618996875004);
+            let c228: T = c171 + c227;
+            let c235: T = self.obs[5usize][0usize];
+            let c236: T = self.obs[5usize][1usize];
+            let c237: T = self.obs[5usize][2usize];
+            let c238: T = reference.track[5usize][0usize];
+            let c259: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.042061399615608466);
+            let c260: T = c236 - c259;
+            let c261: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.04399967381754035);
+            let c262: T = c260 - c261;
+            let c263: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.191433646903656);
+            let c264: T = c262 - c263;
+            let c267: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.024607545420524412);
+            let c268: T = c237 - c267;
+            let c269: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.02025489649629952);
+            let c270: T = c268 - c269;
+            let c271: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.0342010964914036);
+            let c272: T = c270 - c271;
+            let c273: T = c235 - c238;
+            let c275: T = c273
+                * <T as ::mpc_runtime::Scalar>::constant(0.24607545420524413);
+            let c276: T = c219 + c275;
+            let c279: T = <T as ::mpc_runtime::Scalar>::constant(0.2025489649629952)
+                * c273;
+            let c280: T = c223 + c279;
+            let c284: T = c273
+                * <T as ::mpc_runtime::Scalar>::constant(0.342010964914036);
+            let c285: T = c228 + c284;
+            let c292: T = self.obs[6usize][0usize];
+            let c293: T = self.obs[6usize][1usize];
+            let c294: T = self.obs[6usize][2usize];
+            let c295: T = reference.track[6usize][0usize];
+            let c316: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.039947575629067256);
+            let c317: T = c293 - c316;
+            let c318: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.042061399615608466);
+            let c319: T = c317 - c318;
+            let c320: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.23543332072119638);
+            let c321: T = c319 - c320;
+            let c324: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.0287618952505018);
+            let c325: T = c294 - c324;
+            let c326: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.024607545420524412);
+            let c327: T = c325 - c326;
+            let c328: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.05445599298770312);
+            let c329: T = c327 - c328;
+            let c330: T = c292 - c295;
+            let c332: T = c330
+                * <T as ::mpc_runtime::Scalar>::constant(0.287618952505018);
+            let c333: T = c276 + c332;
+            let c336: T = <T as ::mpc_runtime::Scalar>::constant(0.24607545420524413)
+                * c330;
+            let c337: T = c280 + c336;
+            let c341: T = c330
+                * <T as ::mpc_runtime::Scalar>::constant(0.5445599298770312);
+            let c342: T = c285 + c341;
+            let c349: T = self.obs[7usize][0usize];
+            let c350: T = self.obs[7usize][1usize];
+            let c351: T = self.obs[7usize][2usize];
+            let c352: T = reference.track[7usize][0usize];
+            let c373: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.03767178011580002);
+            let c374: T = c350 - c373;
+            let c375: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.039947575629067256);
+            let c376: T = c374 - c375;
+            let c377: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.27749472033680483);
+            let c378: T = c376 - c377;
+            let c381: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.032700726656530864);
+            let c382: T = c351 - c381;
+            let c383: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.0287618952505018);
+            let c384: T = c382 - c383;
+            let c385: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.07906353840822754);
+            let c386: T = c384 - c385;
+            let c387: T = c349 - c352;
+            let c389: T = c387
+                * <T as ::mpc_runtime::Scalar>::constant(0.32700726656530865);
+            let c390: T = c333 + c389;
+            let c393: T = <T as ::mpc_runtime::Scalar>::constant(0.287618952505018)
+                * c387;
+            let c394: T = c337 + c393;
+            let c398: T = c387
+                * <T as ::mpc_runtime::Scalar>::constant(0.7906353840822754);
+            let c399: T = c342 + c398;
+            let c406: T = self.obs[8usize][0usize];
+            let c407: T = self.obs[8usize][1usize];
+            let c408: T = self.obs[8usize][2usize];
+            let c409: T = reference.track[8usize][0usize];
+            let c430: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.03524816081518844);
+            let c431: T = c407 - c430;
+            let c432: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.03767178011580002);
+            let c433: T = c431 - c432;
+            let c434: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.31744229596587215);
+            let c435: T = c433 - c434;
+            let c438: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.0364081928697323);
+            let c439: T = c408 - c438;
+            let c440: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.032700726656530864);
+            let c441: T = c439 - c440;
+            let c442: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.10782543365872933);
+            let c443: T = c441 - c442;
+            let c444: T = c406 - c409;
+            let c446: T = c444
+                * <T as ::mpc_runtime::Scalar>::constant(0.364081928697323);
+            let c447: T = c390 + c446;
+            let c450: T = <T as ::mpc_runtime::Scalar>::constant(0.32700726656530865)
+                * c444;
+            let c451: T = c394 + c450;
+            let c455: T = c444
+                * <T as ::mpc_runtime::Scalar>::constant(1.0782543365872934);
+            let c456: T = c399 + c455;
+            let c463: T = self.obs[9usize][0usize];
+            let c464: T = self.obs[9usize][1usize];
+            let c465: T = self.obs[9usize][2usize];
+            let c466: T = reference.track[9usize][0usize];
+            let c487: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.032691354618678024);
+            let c488: T = c464 - c487;
+            let c489: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.03524816081518844);
+            let c490: T = c488 - c489;
+            let c491: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.35511407608167217);
+            let c492: T = c490 - c491;
+            let c495: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.039869874629756386);
+            let c496: T = c465 - c495;
+            let c497: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.0364081928697323);
+            let c498: T = c496 - c497;
+            let c499: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.1405261603152602);
+            let c500: T = c498 - c499;
+            let c501: T = c463 - c466;
+            let c503: T = c501
+                * <T as ::mpc_runtime::Scalar>::constant(0.39869874629756386);
+            let c504: T = c447 + c503;
+            let c507: T = <T as ::mpc_runtime::Scalar>::constant(0.364081928697323)
+                * c501;
+            let c508: T = c451 + c507;
+            let c512: T = c501
+                * <T as ::mpc_runtime::Scalar>::constant(1.405261603152602);
+            let c513: T = c456 + c512;
+            let c520: T = self.obs[10usize][0usize];
+            let c521: T = self.obs[10usize][1usize];
+            let c522: T = self.obs[10usize][2usize];
+            let c523: T = reference.track[10usize][0usize];
+            let c544: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.0300164062056626);
+            let c545: T = c521 - c544;
+            let c546: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.032691354618678024);
+            let c547: T = c545 - c546;
+            let c548: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.3903622368968606);
+            let c549: T = c547 - c548;
+            let c552: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.04307282707102766);
+            let c553: T = c522 - c552;
+            let c554: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.039869874629756386);
+            let c555: T = c553 - c554;
+            let c556: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.1769343531849925);
+            let c557: T = c555 - c556;
+            let c558: T = c520 - c523;
+            let c560: T = c558
+                * <T as ::mpc_runtime::Scalar>::constant(0.4307282707102766);
+            let c561: T = c504 + c560;
+            let c564: T = <T as ::mpc_runtime::Scalar>::constant(0.39869874629756386)
+                * c558;
+            let c565: T = c508 + c564;
+            let c569: T = c558
+                * <T as ::mpc_runtime::Scalar>::constant(1.769343531849925);
+            let c570: T = c513 + c569;
+            let c577: T = self.obs[11usize][0usize];
+            let c578: T = self.obs[11usize][1usize];
+            let c579: T = self.obs[11usize][2usize];
+            let c580: T = reference.track[11usize][0usize];
+            let c601: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.02723868606762921);
+            let c602: T = c578 - c601;
+            let c603: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.0300164062056626);
+            let c604: T = c602 - c603;
+            let c605: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.4230535915155387);
+            let c606: T = c604 - c605;
+            let c609: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.0460056184546523);
+            let c610: T = c579 - c609;
+            let c611: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.04307282707102766);
+            let c612: T = c610 - c611;
+            let c613: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.2168042278147489);
+            let c614: T = c612 - c613;
+            let c615: T = c577 - c580;
+            let c617: T = c615
+                * <T as ::mpc_runtime::Scalar>::constant(0.460056184546523);
+            let c618: T = c561 + c617;
+            let c621: T = <T as ::mpc_runtime::Scalar>::constant(0.4307282707102766)
+                * c615;
+            let c622: T = c565 + c621;
+            let c626: T = c615
+                * <T as ::mpc_runtime::Scalar>::constant(2.168042278147489);
+            let c627: T = c570 + c626;
+            let c634: T = self.obs[12usize][0usize];
+            let c635: T = self.obs[12usize][1usize];
+            let c636: T = self.obs[12usize][2usize];
+            let c637: T = reference.track[12usize][0usize];
+            let c658: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.0243738083391799);
+            let c659: T = c635 - c658;
+            let c660: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.02723868606762921);
+            let c661: T = c659 - c660;
+            let c662: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.4530699977212013);
+            let c663: T = c661 - c662;
+            let c666: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.04865836069531309);
+            let c667: T = c636 - c666;
+            let c668: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.0460056184546523);
+            let c669: T = c667 - c668;
+            let c670: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.25987705488577656);
+            let c671: T = c669 - c670;
+            let c672: T = c634 - c637;
+            let c674: T = c672
+                * <T as ::mpc_runtime::Scalar>::constant(0.4865836069531309);
+            let c675: T = c618 + c674;
+            let c678: T = <T as ::mpc_runtime::Scalar>::constant(0.460056184546523)
+                * c672;
+            let c679: T = c622 + c678;
+            let c683: T = c672
+                * <T as ::mpc_runtime::Scalar>::constant(2.5987705488577655);
+            let c684: T = c627 + c683;
+            let c691: T = self.obs[13usize][0usize];
+            let c692: T = self.obs[13usize][1usize];
+            let c693: T = self.obs[13usize][2usize];
+            let c694: T = reference.track[13usize][0usize];
+            let c715: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.02143754884821442);
+            let c716: T = c692 - c715;
+            let c717: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.0243738083391799);
+            let c718: T = c716 - c717;
+            let c719: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.48030868378883057);
+            let c720: T = c718 - c719;
+            let c723: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.05102273167419235);
+            let c724: T = c693 - c723;
+            let c725: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.04865836069531309);
+            let c726: T = c724 - c725;
+            let c727: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.30588267334042885);
+            let c728: T = c726 - c727;
+            let c729: T = c691 - c694;
+            let c731: T = c729
+                * <T as ::mpc_runtime::Scalar>::constant(0.5102273167419235);
+            let c732: T = c675 + c731;
+            let c735: T = <T as ::mpc_runtime::Scalar>::constant(0.4865836069531309)
+                * c729;
+            let c736: T = c679 + c735;
+            let c740: T = c729
+                * <T as ::mpc_runtime::Scalar>::constant(3.0588267334042882);
+            let c741: T = c684 + c740;
+            let c748: T = self.obs[14usize][0usize];
+            let c749: T = self.obs[14usize][1usize];
+            let c750: T = self.obs[14usize][2usize];
+            let c751: T = reference.track[14usize][0usize];
+            let c772: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.018445763789283615);
+            let c773: T = c749 - c772;
+            let c774: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.02143754884821442);
+            let c775: T = c773 - c774;
+            let c776: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.5046824921280104);
+            let c777: T = c775 - c776;
+            let c780: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.05309198936999694);
+            let c781: T = c750 - c780;
+            let c782: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.05102273167419235);
+            let c783: T = c781 - c782;
+            let c784: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.35454103403574194);
+            let c785: T = c783 - c784;
+            let c786: T = c748 - c751;
+            let c788: T = c786
+                * <T as ::mpc_runtime::Scalar>::constant(0.5309198936999694);
+            let c789: T = c732 + c788;
+            let c792: T = <T as ::mpc_runtime::Scalar>::constant(0.5102273167419235)
+                * c786;
+            let c793: T = c736 + c792;
+            let c797: T = c786
+                * <T as ::mpc_runtime::Scalar>::constant(3.5454103403574195);
+            let c798: T = c741 + c797;
+            qp.g[0usize] = c789;
+            qp.g[1usize] = c793;
+            qp.g[2usize] = c798;
+            self.offset[0usize + 0usize] = c40;
+            self.offset[15usize + 0usize] = c40;
+            self.offset[30usize + 0usize] = c43;
+            self.offset[0usize + 1usize] = c68;
+            self.offset[15usize + 1usize] = c68;
+            self.offset[30usize + 1usize] = c73;
+            self.offset[0usize + 2usize] = c105;
+            self.offset[15usize + 2usize] = c105;
+            self.offset[30usize + 2usize] = c112;
+            self.offset[0usize + 3usize] = c150;
+            self.offset[15usize + 3usize] = c150;
+            self.offset[30usize + 3usize] = c158;
+            self.offset[0usize + 4usize] = c207;
+            self.offset[15usize + 4usize] = c207;
+            self.offset[30usize + 4usize] = c215;
+            self.offset[0usize + 5usize] = c264;
+            self.offset[15usize + 5usize] = c264;
+            self.offset[30usize + 5usize] = c272;
+            self.offset[0usize + 6usize] = c321;
+            self.offset[15usize + 6usize] = c321;
+            self.offset[30usize + 6usize] = c329;
+            self.offset[0usize + 7usize] = c378;
+            self.offset[15usize + 7usize] = c378;
+            self.offset[30usize + 7usize] = c386;
+            self.offset[0usize + 8usize] = c435;
+            self.offset[15usize + 8usize] = c435;
+            self.offset[30usize + 8usize] = c443;
+            self.offset[0usize + 9usize] = c492;
+            self.offset[15usize + 9usize] = c492;
+            self.offset[30usize + 9usize] = c500;
+            self.offset[0usize + 10usize] = c549;
+            self.offset[15usize + 10usize] = c549;
+            self.offset[30usize + 10usize] = c557;
+            self.offset[0usize + 11usize] = c606;
+            self.offset[15usize + 11usize] = c606;
+            self.offset[30usize + 11usize] = c614;
+            self.offset[0usize + 12usize] = c663;
+            self.offset[15usize + 12usize] = c663;
+            self.offset[30usize + 12usize] = c671;
+            self.offset[0usize + 13usize] = c720;
+            self.offset[15usize + 13usize] = c720;
+            self.offset[30usize + 13usize] = c728;
+            self.offset[0usize + 14usize] = c777;
+            self.offset[15usize + 14usize] = c777;
+            self.offset[30usize + 14usize] = c785;
+        }
+    }
+    fn bounds(
+        &self,
+        qp: &mut ::mpc_runtime::qp::QpProblem<T, 48usize, 45usize>,
+        reference: &MassSpringReference<T>,
+        params: &MassSpringParams<T>,
+    ) {
+        let p = params.scalars();
+        let uprev = reference.previous_input.to_array();
+        let lo: [T; 1usize] = [-p[0usize]];
+        let hi: [T; 1usize] = [p[0usize]];
+        for j in 0..3usize {
+            for i in 0..1usize {
+                qp.lb[j * 1usize + i] = lo[i];
+                qp.ub[j * 1usize + i] = hi[i];
+            }
+        }
+        for k in 0..15usize {
+            let r = 0usize + k;
+            qp.lba[r] = -p[1usize] - self.offset[r];
+        }
+        for k in 0..15usize {
+            let r = 15usize + k;
+            qp.uba[r] = p[1usize] - self.offset[r];
+        }
+        for k in 0..15usize {
+            let r = 30usize + k;
+            qp.uba[r] = <T as ::mpc_runtime::Scalar>::constant(1.5) - self.offset[r];
+        }
+    }
+    fn increment_limits(params: &MassSpringParams<T>) -> [(T, T); 1usize] {
+        let p = params.scalars();
+        let (lo, hi): ([T; 1usize], [T; 1usize]) = (
+            [-<T as ::mpc_runtime::Real>::INFINITY],
+            [<T as ::mpc_runtime::Real>::INFINITY],
+        );
+        ::core::array::from_fn(|i| (lo[i], hi[i]))
+    }
+    fn value_and_gradient(
+        &mut self,
+        moves: &[[T; 1usize]; 3usize],
+        state: &MassSpringState<T>,
+        reference: &MassSpringReference<T>,
+        params: &MassSpringParams<T>,
+    ) -> Result<(T, [[T; 1usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
+        let finite = |v: &[T]| {
+            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+        };
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut finite_model = true;
+        self.xbar[0] = state.to_array();
+        for k in 0..15usize {
+            let (next, jac) = MassSpring::linearize(
+                &self.xbar[k],
+                &moves[k.min(2usize)],
+                &p,
+            );
+            self.jac[k] = jac;
+            let (obs, obs_jac) = MassSpring::observe(&next, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            let v = -p[1usize] - obs[1usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+            }
+            let v = obs[1usize] - p[1usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+            }
+            let v = obs[2usize] - <T as ::mpc_runtime::Scalar>::constant(1.5);
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(50.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(0.5) * v * v;
+            }
+            finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                & finite(&obs_jac);
+            self.obs[k] = obs;
+            self.obs_jac[k] = obs_jac;
+            self.xbar[k + 1] = next;
+        }
+        if !finite_model {
+            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+        }
+        let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+        let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+        for k in (0..15usize).rev() {
+            let obs = &self.obs[k];
+            let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            dy[0usize]
+                += <T as ::mpc_runtime::Scalar>::constant(20.0)
+                    * (obs[0usize] - reference.track[k][0usize]);
+            let v = -p[1usize] - obs[1usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                dy[1usize]
+                    += -<T as ::mpc_runtime::Real>::ONE
+                        * (<T as ::mpc_runtime::Scalar>::constant(100.0)
+                            + <T as ::mpc_runtime::Scalar>::constant(2.0) * v);
+            }
+            let v = obs[1usize] - p[1usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                dy[1usize]
+                    += <T as ::mpc_runtime::Real>::ONE
+                        * (<T as ::mpc_runtime::Scalar>::constant(100.0)
+                            + <T as ::mpc_runtime::Scalar>::constant(2.0) * v);
+            }
+            let v = obs[2usize] - <T as ::mpc_runtime::Scalar>::constant(1.5);
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                dy[2usize]
+                    += <T as ::mpc_runtime::Real>::ONE
+                        * (<T as ::mpc_runtime::Scalar>::constant(50.0)
+                            + <T as ::mpc_runtime::Scalar>::constant(1.0) * v);
+            }
+            let c: [[T; 2usize]; 3usize] = [
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(2.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+            ];
+            for o in 0..3usize {
+                for i in 0..2usize {
+                    lambda[i] += dy[o] * c[o][i];
+                }
+            }
+            let b: [[T; 1usize]; 2usize] = [
+                [<T as ::mpc_runtime::Scalar>::constant(0.0006250000000000001)],
+                [<T as ::mpc_runtime::Scalar>::constant(0.04975)],
+            ];
+            let m = k.min(2usize);
+            for i in 0..1usize {
+                for r in 0..2usize {
+                    grad[m * 1usize + i] += b[r][i] * lambda[r];
+                }
+            }
+            let a: [[T; 2usize]; 2usize] = [
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.99875),
+                    <T as ::mpc_runtime::Scalar>::constant(0.04975),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(-0.0995),
+                    <T as ::mpc_runtime::Scalar>::constant(0.97885),
+                ],
+            ];
+            lambda = ::core::array::from_fn(|i| {
+                let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                for r in 0..2usize {
+                    s += a[r][i] * lambda[r];
+                }
+                s
+            });
+        }
+        for j in 0..3usize {
+            let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            grad[j * 1usize + 0usize]
+                += <T as ::mpc_runtime::Scalar>::constant(0.1)
+                    * (moves[j][0usize] - uref[0usize])
+                    + <T as ::mpc_runtime::Scalar>::constant(0.02)
+                        * (moves[j][0usize] - previous);
+            if j > 0 {
+                grad[(j - 1) * 1usize + 0usize]
+                    -= <T as ::mpc_runtime::Scalar>::constant(0.02)
+                        * (moves[j][0usize] - previous);
+            }
+        }
+        for j in 0..3usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.05) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.01) * d * d;
+        }
+        if !finite(&grad) {
+            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+        }
+        Ok((
+            cost,
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 1usize + i])),
+        ))
+    }
+    #[inline(always)]
+    fn predict(
+        moves: &[[T; 1usize]; 3usize],
+        state: &MassSpringState<T>,
+        reference: &MassSpringReference<T>,
+        params: &MassSpringParams<T>,
+    ) -> (T, [[T; 2usize]; 15usize]) {
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut x = state.to_array();
+        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize];
+        for k in 0..15usize {
+            x = MassSpring::step(&x, &moves[k.min(2usize)], &p);
+            states[k] = x;
+            let obs = MassSpring::observed(&x, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            let v = -p[1usize] - obs[1usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+            }
+            let v = obs[1usize] - p[1usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+            }
+            let v = obs[2usize] - <T as ::mpc_runtime::Scalar>::constant(1.5);
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(50.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(0.5) * v * v;
+            }
+        }
+        for j in 0..3usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.05) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.01) * d * d;
+        }
+        (cost, states)
+    }
+    fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, 48usize>> {
+        Some(&self.factor)
+    }
+    fn states(&self) -> [[T; 2usize]; 15usize] {
+        ::core::array::from_fn(|k| self.xbar[k + 1])
     }
 }
 impl MassSpring {
@@ -2094,502 +3420,32 @@ impl MassSpring {
 }
 impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for MassSpring<T> {
     fn default() -> Self {
-        let mut c = Self {
-            qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
-            solver: ::core::default::Default::default(),
-            factor: ::mpc_runtime::__private::factor_from_rows_of_l_inv(
-                MassSpring::FACTOR
-                    .map(|row| row.map(<T as ::mpc_runtime::Real>::from_f64)),
-            ),
-            moves: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 3usize],
-            start: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 3usize],
-            ubar: [<T as ::mpc_runtime::Real>::ZERO; 3usize],
-            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 16usize],
-            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
-            obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
-            offset: [<T as ::mpc_runtime::Real>::ZERO; 45usize],
-            z: [<T as ::mpc_runtime::Real>::ZERO; 48usize],
-            y_bounds: [<T as ::mpc_runtime::Real>::ZERO; 48usize],
-            y_rows: [<T as ::mpc_runtime::Real>::ZERO; 45usize],
-        };
-        c.init();
-        c
+        Self {
+            solver: ::mpc_runtime::__private::Solver::new(MassSpringKernels::default()),
+        }
     }
 }
 impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
-    #[allow(clippy::all)]
-    fn init(&mut self) {
-        self.qp.h[0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.2299894135427755,
-        );
-        self.qp.h[1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.062429584842613246,
-        );
-        self.qp.h[0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.062429584842613246,
-        );
-        self.qp.h[1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.21589561686645614,
-        );
-        self.qp.h[2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3984884625558537,
-        );
-        self.qp.h[0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3984884625558537,
-        );
-        self.qp.h[2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3532571117088281,
-        );
-        self.qp.h[1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3532571117088281,
-        );
-        self.qp.h[2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            2.156340594777892,
-        );
-        self.qp.a[0usize + 0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04975,
-        );
-        self.qp.a[0usize + 0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.a[0usize + 0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.a[15usize + 0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04975,
-        );
-        self.qp.a[15usize + 0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0,
-        );
-        self.qp.a[15usize + 0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0,
-        );
-        self.qp.a[30usize + 0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0012500000000000002,
-        );
-        self.qp.a[30usize + 0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0,
-        );
-        self.qp.a[30usize + 0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0,
-        );
-        self.qp.a[0usize + 1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0486356,
-        );
-        self.qp.a[0usize + 1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04975,
-        );
-        self.qp.a[0usize + 1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.a[15usize + 1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0486356,
-        );
-        self.qp.a[15usize + 1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04975,
-        );
-        self.qp.a[15usize + 1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0,
-        );
-        self.qp.a[30usize + 1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.006198562500000001,
-        );
-        self.qp.a[30usize + 1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0012500000000000002,
-        );
-        self.qp.a[30usize + 1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0,
-        );
-        self.qp.a[0usize + 2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.047298578575625,
-        );
-        self.qp.a[0usize + 2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0486356,
-        );
-        self.qp.a[0usize + 2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04975,
-        );
-        self.qp.a[15usize + 2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.047298578575625,
-        );
-        self.qp.a[15usize + 2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0486356,
-        );
-        self.qp.a[15usize + 2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04975,
-        );
-        self.qp.a[30usize + 2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.011030056496875003,
-        );
-        self.qp.a[30usize + 2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.006198562500000001,
-        );
-        self.qp.a[30usize + 2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0012500000000000002,
-        );
-        self.qp.a[0usize + 3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.045749468328031,
-        );
-        self.qp.a[0usize + 3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.047298578575625,
-        );
-        self.qp.a[0usize + 3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0983856,
-        );
-        self.qp.a[15usize + 3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.045749468328031,
-        );
-        self.qp.a[15usize + 3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.047298578575625,
-        );
-        self.qp.a[15usize + 3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0983856,
-        );
-        self.qp.a[30usize + 3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.015722477494528597,
-        );
-        self.qp.a[30usize + 3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.011030056496875003,
-        );
-        self.qp.a[30usize + 3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.007448562500000001,
-        );
-        self.qp.a[0usize + 4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04399967381754035,
-        );
-        self.qp.a[0usize + 4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.045749468328031,
-        );
-        self.qp.a[0usize + 4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.145684178575625,
-        );
-        self.qp.a[15usize + 4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04399967381754035,
-        );
-        self.qp.a[15usize + 4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.045749468328031,
-        );
-        self.qp.a[15usize + 4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.145684178575625,
-        );
-        self.qp.a[30usize + 4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.02025489649629952,
-        );
-        self.qp.a[30usize + 4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.015722477494528597,
-        );
-        self.qp.a[30usize + 4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.018478618996875005,
-        );
-        self.qp.a[0usize + 5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.042061399615608466,
-        );
-        self.qp.a[0usize + 5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04399967381754035,
-        );
-        self.qp.a[0usize + 5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.191433646903656,
-        );
-        self.qp.a[15usize + 5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.042061399615608466,
-        );
-        self.qp.a[15usize + 5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04399967381754035,
-        );
-        self.qp.a[15usize + 5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.191433646903656,
-        );
-        self.qp.a[30usize + 5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.024607545420524412,
-        );
-        self.qp.a[30usize + 5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.02025489649629952,
-        );
-        self.qp.a[30usize + 5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0342010964914036,
-        );
-        self.qp.a[0usize + 6usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.039947575629067256,
-        );
-        self.qp.a[0usize + 6usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.042061399615608466,
-        );
-        self.qp.a[0usize + 6usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.23543332072119638,
-        );
-        self.qp.a[15usize + 6usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.039947575629067256,
-        );
-        self.qp.a[15usize + 6usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.042061399615608466,
-        );
-        self.qp.a[15usize + 6usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.23543332072119638,
-        );
-        self.qp.a[30usize + 6usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0287618952505018,
-        );
-        self.qp.a[30usize + 6usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.024607545420524412,
-        );
-        self.qp.a[30usize + 6usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.05445599298770312,
-        );
-        self.qp.a[0usize + 7usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03767178011580002,
-        );
-        self.qp.a[0usize + 7usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.039947575629067256,
-        );
-        self.qp.a[0usize + 7usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.27749472033680483,
-        );
-        self.qp.a[15usize + 7usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03767178011580002,
-        );
-        self.qp.a[15usize + 7usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.039947575629067256,
-        );
-        self.qp.a[15usize + 7usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.27749472033680483,
-        );
-        self.qp.a[30usize + 7usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.032700726656530864,
-        );
-        self.qp.a[30usize + 7usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0287618952505018,
-        );
-        self.qp.a[30usize + 7usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.07906353840822754,
-        );
-        self.qp.a[0usize + 8usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03524816081518844,
-        );
-        self.qp.a[0usize + 8usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03767178011580002,
-        );
-        self.qp.a[0usize + 8usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.31744229596587215,
-        );
-        self.qp.a[15usize + 8usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03524816081518844,
-        );
-        self.qp.a[15usize + 8usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03767178011580002,
-        );
-        self.qp.a[15usize + 8usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.31744229596587215,
-        );
-        self.qp.a[30usize + 8usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0364081928697323,
-        );
-        self.qp.a[30usize + 8usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.032700726656530864,
-        );
-        self.qp.a[30usize + 8usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.10782543365872933,
-        );
-        self.qp.a[0usize + 9usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.032691354618678024,
-        );
-        self.qp.a[0usize + 9usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03524816081518844,
-        );
-        self.qp.a[0usize + 9usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.35511407608167217,
-        );
-        self.qp.a[15usize + 9usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.032691354618678024,
-        );
-        self.qp.a[15usize + 9usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03524816081518844,
-        );
-        self.qp.a[15usize + 9usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.35511407608167217,
-        );
-        self.qp.a[30usize + 9usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.039869874629756386,
-        );
-        self.qp.a[30usize + 9usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0364081928697323,
-        );
-        self.qp.a[30usize + 9usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.1405261603152602,
-        );
-        self.qp.a[0usize + 10usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0300164062056626,
-        );
-        self.qp.a[0usize + 10usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.032691354618678024,
-        );
-        self.qp.a[0usize + 10usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3903622368968606,
-        );
-        self.qp.a[15usize + 10usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0300164062056626,
-        );
-        self.qp.a[15usize + 10usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.032691354618678024,
-        );
-        self.qp.a[15usize + 10usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3903622368968606,
-        );
-        self.qp.a[30usize + 10usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04307282707102766,
-        );
-        self.qp.a[30usize + 10usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.039869874629756386,
-        );
-        self.qp.a[30usize + 10usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.1769343531849925,
-        );
-        self.qp.a[0usize + 11usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.02723868606762921,
-        );
-        self.qp.a[0usize + 11usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0300164062056626,
-        );
-        self.qp.a[0usize + 11usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.4230535915155387,
-        );
-        self.qp.a[15usize + 11usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.02723868606762921,
-        );
-        self.qp.a[15usize + 11usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0300164062056626,
-        );
-        self.qp.a[15usize + 11usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.4230535915155387,
-        );
-        self.qp.a[30usize + 11usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0460056184546523,
-        );
-        self.qp.a[30usize + 11usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04307282707102766,
-        );
-        self.qp.a[30usize + 11usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.2168042278147489,
-        );
-        self.qp.a[0usize + 12usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0243738083391799,
-        );
-        self.qp.a[0usize + 12usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.02723868606762921,
-        );
-        self.qp.a[0usize + 12usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.4530699977212013,
-        );
-        self.qp.a[15usize + 12usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0243738083391799,
-        );
-        self.qp.a[15usize + 12usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.02723868606762921,
-        );
-        self.qp.a[15usize + 12usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.4530699977212013,
-        );
-        self.qp.a[30usize + 12usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04865836069531309,
-        );
-        self.qp.a[30usize + 12usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0460056184546523,
-        );
-        self.qp.a[30usize + 12usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.25987705488577656,
-        );
-        self.qp.a[0usize + 13usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.02143754884821442,
-        );
-        self.qp.a[0usize + 13usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0243738083391799,
-        );
-        self.qp.a[0usize + 13usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.48030868378883057,
-        );
-        self.qp.a[15usize + 13usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.02143754884821442,
-        );
-        self.qp.a[15usize + 13usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0243738083391799,
-        );
-        self.qp.a[15usize + 13usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.48030868378883057,
-        );
-        self.qp.a[30usize + 13usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.05102273167419235,
-        );
-        self.qp.a[30usize + 13usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04865836069531309,
-        );
-        self.qp.a[30usize + 13usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.30588267334042885,
-        );
-        self.qp.a[0usize + 14usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.018445763789283615,
-        );
-        self.qp.a[0usize + 14usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.02143754884821442,
-        );
-        self.qp.a[0usize + 14usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.5046824921280104,
-        );
-        self.qp.a[15usize + 14usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.018445763789283615,
-        );
-        self.qp.a[15usize + 14usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.02143754884821442,
-        );
-        self.qp.a[15usize + 14usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.5046824921280104,
-        );
-        self.qp.a[30usize + 14usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.05309198936999694,
-        );
-        self.qp.a[30usize + 14usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.05102273167419235,
-        );
-        self.qp.a[30usize + 14usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.35454103403574194,
-        );
-        for k in 0..15usize {
-            let (v, r) = (3usize + 0usize + k, 0usize + k);
-            self.qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(2.0);
-            self.qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(100.0);
-            self.qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            self.qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
-        }
-        for k in 0..15usize {
-            let (v, r) = (3usize + 15usize + k, 15usize + k);
-            self.qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(2.0);
-            self.qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(100.0);
-            self.qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            self.qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(-1.0);
-        }
-        for k in 0..15usize {
-            let (v, r) = (3usize + 30usize + k, 30usize + k);
-            self.qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
-            self.qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(50.0);
-            self.qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            self.qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(-1.0);
-        }
-    }
     /// Forgets the previous solution: the next solve starts cold, from zero moves.
     pub fn reset(&mut self) {
-        self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 3usize];
-        self.start = [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 3usize];
         self.solver.reset();
     }
-    ///The moves of the last successful solve.
+    /// The moves of the last successful solve.
     pub fn moves(&self) -> [MassSpringInput<T>; 3usize] {
-        self.moves.map(MassSpringInput::from_array)
+        self.solver.moves().map(MassSpringInput::from_array)
     }
     ///The moves the next solve would start from (a linear model's solve does not use them): the last answer's, or what [`Self::set_moves`] set.
     pub fn start_moves(&self) -> [MassSpringInput<T>; 3usize] {
-        self.start.map(MassSpringInput::from_array)
+        self.solver.start_moves().map(MassSpringInput::from_array)
     }
     ///Sets the moves the next solve starts from (a linear model's solve does not use them).
     pub fn set_moves(&mut self, moves: &[MassSpringInput<T>; 3usize]) {
-        self.start = moves.map(|m| m.to_array());
+        self.solver.set_start(moves.map(|m| m.to_array()));
     }
     /// The QP of the last linearisation (the tests compare it with the witness's); after
     /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
     pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 48usize, 45usize> {
-        &self.qp
+        self.solver.qp()
     }
     /// The QP a solve would build at `moves`: the model linearised and condensed along
     /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
@@ -2605,845 +3461,33 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
         &::mpc_runtime::qp::QpProblem<T, 48usize, 45usize>,
         ::mpc_runtime::mpc::SolveError,
     > {
-        Self::check(state, reference, params)?;
-        self.ubar.copy_from_slice(moves.as_flattened());
-        self.linearize_at(state, reference, params)?;
-        Ok(&self.qp)
-    }
-    /// `Err` for a non-finite argument.
-    fn check(
-        state: &MassSpringState<T>,
-        reference: &MassSpringReference<T>,
-        params: &MassSpringParams<T>,
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
-        use ::mpc_runtime::mpc::{Argument, SolveError};
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
-        if !finite(&state.to_array()) {
-            return Err(SolveError::NonFinite(Argument::State));
-        }
-        if !reference.track.iter().all(|r| finite(r))
-            || !finite(&reference.input.to_array())
-        {
-            return Err(SolveError::NonFinite(Argument::Reference));
-        }
-        if !finite(&reference.previous_input.to_array()) {
-            return Err(SolveError::NonFinite(Argument::PreviousInput));
-        }
-        if !params.is_finite() {
-            return Err(SolveError::NonFinite(Argument::Params));
-        }
-        Ok(())
-    }
-    /// Simulates and linearises the model along the nominal moves `self.ubar`,
-    /// evaluates the penalties, condenses, and sets the QP's bounds; returns the
-    /// objective of the nominal moves, [`Self::objective`]'s sums in its order, from
-    /// the values the linearisation computes anyway (the SQP's line search needs no
-    /// other pass at a point it linearises).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    fn linearize_at(
-        &mut self,
-        state: &MassSpringState<T>,
-        reference: &MassSpringReference<T>,
-        params: &MassSpringParams<T>,
-    ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
-        };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..15usize {
-            let m = k.min(2usize);
-            let u: [T; 1usize] = ::core::array::from_fn(|i| self.ubar[m * 1usize + i]);
-            let next = MassSpring::step(&self.xbar[k], &u, &p);
-            let (obs, obs_jac) = MassSpring::observe(&next, &p);
-            finite_model = finite_model & finite(&next) & finite(&obs)
-                & finite(&obs_jac);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
-            let v = -p[1usize] - obs[1usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
-            }
-            let v = obs[1usize] - p[1usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
-            }
-            let v = obs[2usize] - <T as ::mpc_runtime::Scalar>::constant(1.5);
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(50.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(0.5) * v * v;
-            }
-            if k + 1 == 15usize {}
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            self.xbar[k + 1] = next;
-        }
-        let moves: [[T; 1usize]; 3usize] = ::core::array::from_fn(|j| ::core::array::from_fn(|
-            i|
-        self.ubar[j * 1usize + i]));
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.05) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.01) * d * d;
-        }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        {
-            let c0: T = self.ubar[0usize];
-            let c1: T = self.ubar[1usize];
-            let c2: T = self.ubar[2usize];
-            let c3: T = uref[0usize];
-            let c4: T = uprev[0usize];
-            let c8: T = c3 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c10: T = c4 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
-            let c11: T = c8 + c10;
-            let c13: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.14);
-            let c14: T = c11 + c13;
-            let c15: T = c1 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
-            let c16: T = c14 + c15;
-            let c17: T = c0 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
-            let c18: T = c8 + c17;
-            let c19: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.14);
-            let c20: T = c18 + c19;
-            let c21: T = c2 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
-            let c22: T = c20 + c21;
-            let c23: T = c8 + c15;
-            let c24: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.12000000000000001);
-            let c25: T = c23 + c24;
-            let c32: T = self.obs[0usize][0usize];
-            let c33: T = self.obs[0usize][1usize];
-            let c34: T = self.obs[0usize][2usize];
-            let c36: T = reference.track[0usize][0usize];
-            let c39: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.04975);
-            let c40: T = c33 - c39;
-            let c42: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.0012500000000000002);
-            let c43: T = c34 - c42;
-            let c44: T = c32 - c36;
-            let c47: T = c44
-                * <T as ::mpc_runtime::Scalar>::constant(0.012500000000000002);
-            let c48: T = c16 + c47;
-            let c51: T = self.obs[1usize][0usize];
-            let c52: T = self.obs[1usize][1usize];
-            let c53: T = self.obs[1usize][2usize];
-            let c54: T = reference.track[1usize][0usize];
-            let c65: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.0486356);
-            let c66: T = c52 - c65;
-            let c67: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.04975);
-            let c68: T = c66 - c67;
-            let c70: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.006198562500000001);
-            let c71: T = c53 - c70;
-            let c72: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.0012500000000000002);
-            let c73: T = c71 - c72;
-            let c74: T = c51 - c54;
-            let c76: T = c74
-                * <T as ::mpc_runtime::Scalar>::constant(0.06198562500000001);
-            let c77: T = c48 + c76;
-            let c80: T = <T as ::mpc_runtime::Scalar>::constant(0.012500000000000002)
-                * c74;
-            let c81: T = c22 + c80;
-            let c84: T = self.obs[2usize][0usize];
-            let c85: T = self.obs[2usize][1usize];
-            let c86: T = self.obs[2usize][2usize];
-            let c87: T = reference.track[2usize][0usize];
-            let c100: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.047298578575625);
-            let c101: T = c85 - c100;
-            let c102: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.0486356);
-            let c103: T = c101 - c102;
-            let c104: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.04975);
-            let c105: T = c103 - c104;
-            let c107: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.011030056496875003);
-            let c108: T = c86 - c107;
-            let c109: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.006198562500000001);
-            let c110: T = c108 - c109;
-            let c111: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.0012500000000000002);
-            let c112: T = c110 - c111;
-            let c113: T = c84 - c87;
-            let c115: T = c113
-                * <T as ::mpc_runtime::Scalar>::constant(0.11030056496875003);
-            let c116: T = c77 + c115;
-            let c119: T = <T as ::mpc_runtime::Scalar>::constant(0.06198562500000001)
-                * c113;
-            let c120: T = c81 + c119;
-            let c123: T = <T as ::mpc_runtime::Scalar>::constant(0.012500000000000002)
-                * c113;
-            let c124: T = c25 + c123;
-            let c127: T = self.obs[3usize][0usize];
-            let c128: T = self.obs[3usize][1usize];
-            let c129: T = self.obs[3usize][2usize];
-            let c130: T = reference.track[3usize][0usize];
-            let c145: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.045749468328031);
-            let c146: T = c128 - c145;
-            let c147: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.047298578575625);
-            let c148: T = c146 - c147;
-            let c149: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.0983856);
-            let c150: T = c148 - c149;
-            let c153: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.015722477494528597);
-            let c154: T = c129 - c153;
-            let c155: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.011030056496875003);
-            let c156: T = c154 - c155;
-            let c157: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.007448562500000001);
-            let c158: T = c156 - c157;
-            let c159: T = c127 - c130;
-            let c161: T = c159
-                * <T as ::mpc_runtime::Scalar>::constant(0.15722477494528597);
-            let c162: T = c116 + c161;
-            let c165: T = <T as ::mpc_runtime::Scalar>::constant(0.11030056496875003)
-                * c159;
-            let c166: T = c120 + c165;
-            let c170: T = c159
-                * <T as ::mpc_runtime::Scalar>::constant(0.07448562500000001);
-            let c171: T = c124 + c170;
-            let c178: T = self.obs[4usize][0usize];
-            let c179: T = self.obs[4usize][1usize];
-            let c180: T = self.obs[4usize][2usize];
-            let c181: T = reference.track[4usize][0usize];
-            let c202: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.04399967381754035);
-            let c203: T = c179 - c202;
-            let c204: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.045749468328031);
-            let c205: T = c203 - c204;
-            let c206: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.145684178575625);
-            let c207: T = c205 - c206;
-            let c210: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.02025489649629952);
-            let c211: T = c180 - c210;
-            let c212: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.015722477494528597);
-            let c213: T = c211 - c212;
-            let c214: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.018478618996875005);
-            let c215: T = c213 - c214;
-            let c216: T = c178 - c181;
-            let c218: T = c216
-                * <T as ::mpc_runtime::Scalar>::constant(0.2025489649629952);
-            let c219: T = c162 + c218;
-            let c222: T = <T as ::mpc_runtime::Scalar>::constant(0.15722477494528597)
-                * c216;
-            let c223: T = c166 + c222;
-            let c227: T = c216
-                * <T as ::mpc_runtime::Scalar>::constant(0.18478618996875004);
-            let c228: T = c171 + c227;
-            let c235: T = self.obs[5usize][0usize];
-            let c236: T = self.obs[5usize][1usize];
-            let c237: T = self.obs[5usize][2usize];
-            let c238: T = reference.track[5usize][0usize];
-            let c259: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.042061399615608466);
-            let c260: T = c236 - c259;
-            let c261: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.04399967381754035);
-            let c262: T = c260 - c261;
-            let c263: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.191433646903656);
-            let c264: T = c262 - c263;
-            let c267: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.024607545420524412);
-            let c268: T = c237 - c267;
-            let c269: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.02025489649629952);
-            let c270: T = c268 - c269;
-            let c271: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.0342010964914036);
-            let c272: T = c270 - c271;
-            let c273: T = c235 - c238;
-            let c275: T = c273
-                * <T as ::mpc_runtime::Scalar>::constant(0.24607545420524413);
-            let c276: T = c219 + c275;
-            let c279: T = <T as ::mpc_runtime::Scalar>::constant(0.2025489649629952)
-                * c273;
-            let c280: T = c223 + c279;
-            let c284: T = c273
-                * <T as ::mpc_runtime::Scalar>::constant(0.342010964914036);
-            let c285: T = c228 + c284;
-            let c292: T = self.obs[6usize][0usize];
-            let c293: T = self.obs[6usize][1usize];
-            let c294: T = self.obs[6usize][2usize];
-            let c295: T = reference.track[6usize][0usize];
-            let c316: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.039947575629067256);
-            let c317: T = c293 - c316;
-            let c318: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.042061399615608466);
-            let c319: T = c317 - c318;
-            let c320: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.23543332072119638);
-            let c321: T = c319 - c320;
-            let c324: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.0287618952505018);
-            let c325: T = c294 - c324;
-            let c326: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.024607545420524412);
-            let c327: T = c325 - c326;
-            let c328: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.05445599298770312);
-            let c329: T = c327 - c328;
-            let c330: T = c292 - c295;
-            let c332: T = c330
-                * <T as ::mpc_runtime::Scalar>::constant(0.287618952505018);
-            let c333: T = c276 + c332;
-            let c336: T = <T as ::mpc_runtime::Scalar>::constant(0.24607545420524413)
-                * c330;
-            let c337: T = c280 + c336;
-            let c341: T = c330
-                * <T as ::mpc_runtime::Scalar>::constant(0.5445599298770312);
-            let c342: T = c285 + c341;
-            let c349: T = self.obs[7usize][0usize];
-            let c350: T = self.obs[7usize][1usize];
-            let c351: T = self.obs[7usize][2usize];
-            let c352: T = reference.track[7usize][0usize];
-            let c373: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.03767178011580002);
-            let c374: T = c350 - c373;
-            let c375: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.039947575629067256);
-            let c376: T = c374 - c375;
-            let c377: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.27749472033680483);
-            let c378: T = c376 - c377;
-            let c381: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.032700726656530864);
-            let c382: T = c351 - c381;
-            let c383: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.0287618952505018);
-            let c384: T = c382 - c383;
-            let c385: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.07906353840822754);
-            let c386: T = c384 - c385;
-            let c387: T = c349 - c352;
-            let c389: T = c387
-                * <T as ::mpc_runtime::Scalar>::constant(0.32700726656530865);
-            let c390: T = c333 + c389;
-            let c393: T = <T as ::mpc_runtime::Scalar>::constant(0.287618952505018)
-                * c387;
-            let c394: T = c337 + c393;
-            let c398: T = c387
-                * <T as ::mpc_runtime::Scalar>::constant(0.7906353840822754);
-            let c399: T = c342 + c398;
-            let c406: T = self.obs[8usize][0usize];
-            let c407: T = self.obs[8usize][1usize];
-            let c408: T = self.obs[8usize][2usize];
-            let c409: T = reference.track[8usize][0usize];
-            let c430: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.03524816081518844);
-            let c431: T = c407 - c430;
-            let c432: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.03767178011580002);
-            let c433: T = c431 - c432;
-            let c434: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.31744229596587215);
-            let c435: T = c433 - c434;
-            let c438: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.0364081928697323);
-            let c439: T = c408 - c438;
-            let c440: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.032700726656530864);
-            let c441: T = c439 - c440;
-            let c442: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.10782543365872933);
-            let c443: T = c441 - c442;
-            let c444: T = c406 - c409;
-            let c446: T = c444
-                * <T as ::mpc_runtime::Scalar>::constant(0.364081928697323);
-            let c447: T = c390 + c446;
-            let c450: T = <T as ::mpc_runtime::Scalar>::constant(0.32700726656530865)
-                * c444;
-            let c451: T = c394 + c450;
-            let c455: T = c444
-                * <T as ::mpc_runtime::Scalar>::constant(1.0782543365872934);
-            let c456: T = c399 + c455;
-            let c463: T = self.obs[9usize][0usize];
-            let c464: T = self.obs[9usize][1usize];
-            let c465: T = self.obs[9usize][2usize];
-            let c466: T = reference.track[9usize][0usize];
-            let c487: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.032691354618678024);
-            let c488: T = c464 - c487;
-            let c489: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.03524816081518844);
-            let c490: T = c488 - c489;
-            let c491: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.35511407608167217);
-            let c492: T = c490 - c491;
-            let c495: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.039869874629756386);
-            let c496: T = c465 - c495;
-            let c497: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.0364081928697323);
-            let c498: T = c496 - c497;
-            let c499: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.1405261603152602);
-            let c500: T = c498 - c499;
-            let c501: T = c463 - c466;
-            let c503: T = c501
-                * <T as ::mpc_runtime::Scalar>::constant(0.39869874629756386);
-            let c504: T = c447 + c503;
-            let c507: T = <T as ::mpc_runtime::Scalar>::constant(0.364081928697323)
-                * c501;
-            let c508: T = c451 + c507;
-            let c512: T = c501
-                * <T as ::mpc_runtime::Scalar>::constant(1.405261603152602);
-            let c513: T = c456 + c512;
-            let c520: T = self.obs[10usize][0usize];
-            let c521: T = self.obs[10usize][1usize];
-            let c522: T = self.obs[10usize][2usize];
-            let c523: T = reference.track[10usize][0usize];
-            let c544: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.0300164062056626);
-            let c545: T = c521 - c544;
-            let c546: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.032691354618678024);
-            let c547: T = c545 - c546;
-            let c548: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.3903622368968606);
-            let c549: T = c547 - c548;
-            let c552: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.04307282707102766);
-            let c553: T = c522 - c552;
-            let c554: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.039869874629756386);
-            let c555: T = c553 - c554;
-            let c556: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.1769343531849925);
-            let c557: T = c555 - c556;
-            let c558: T = c520 - c523;
-            let c560: T = c558
-                * <T as ::mpc_runtime::Scalar>::constant(0.4307282707102766);
-            let c561: T = c504 + c560;
-            let c564: T = <T as ::mpc_runtime::Scalar>::constant(0.39869874629756386)
-                * c558;
-            let c565: T = c508 + c564;
-            let c569: T = c558
-                * <T as ::mpc_runtime::Scalar>::constant(1.769343531849925);
-            let c570: T = c513 + c569;
-            let c577: T = self.obs[11usize][0usize];
-            let c578: T = self.obs[11usize][1usize];
-            let c579: T = self.obs[11usize][2usize];
-            let c580: T = reference.track[11usize][0usize];
-            let c601: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.02723868606762921);
-            let c602: T = c578 - c601;
-            let c603: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.0300164062056626);
-            let c604: T = c602 - c603;
-            let c605: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.4230535915155387);
-            let c606: T = c604 - c605;
-            let c609: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.0460056184546523);
-            let c610: T = c579 - c609;
-            let c611: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.04307282707102766);
-            let c612: T = c610 - c611;
-            let c613: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.2168042278147489);
-            let c614: T = c612 - c613;
-            let c615: T = c577 - c580;
-            let c617: T = c615
-                * <T as ::mpc_runtime::Scalar>::constant(0.460056184546523);
-            let c618: T = c561 + c617;
-            let c621: T = <T as ::mpc_runtime::Scalar>::constant(0.4307282707102766)
-                * c615;
-            let c622: T = c565 + c621;
-            let c626: T = c615
-                * <T as ::mpc_runtime::Scalar>::constant(2.168042278147489);
-            let c627: T = c570 + c626;
-            let c634: T = self.obs[12usize][0usize];
-            let c635: T = self.obs[12usize][1usize];
-            let c636: T = self.obs[12usize][2usize];
-            let c637: T = reference.track[12usize][0usize];
-            let c658: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.0243738083391799);
-            let c659: T = c635 - c658;
-            let c660: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.02723868606762921);
-            let c661: T = c659 - c660;
-            let c662: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.4530699977212013);
-            let c663: T = c661 - c662;
-            let c666: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.04865836069531309);
-            let c667: T = c636 - c666;
-            let c668: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.0460056184546523);
-            let c669: T = c667 - c668;
-            let c670: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.25987705488577656);
-            let c671: T = c669 - c670;
-            let c672: T = c634 - c637;
-            let c674: T = c672
-                * <T as ::mpc_runtime::Scalar>::constant(0.4865836069531309);
-            let c675: T = c618 + c674;
-            let c678: T = <T as ::mpc_runtime::Scalar>::constant(0.460056184546523)
-                * c672;
-            let c679: T = c622 + c678;
-            let c683: T = c672
-                * <T as ::mpc_runtime::Scalar>::constant(2.5987705488577655);
-            let c684: T = c627 + c683;
-            let c691: T = self.obs[13usize][0usize];
-            let c692: T = self.obs[13usize][1usize];
-            let c693: T = self.obs[13usize][2usize];
-            let c694: T = reference.track[13usize][0usize];
-            let c715: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.02143754884821442);
-            let c716: T = c692 - c715;
-            let c717: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.0243738083391799);
-            let c718: T = c716 - c717;
-            let c719: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.48030868378883057);
-            let c720: T = c718 - c719;
-            let c723: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.05102273167419235);
-            let c724: T = c693 - c723;
-            let c725: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.04865836069531309);
-            let c726: T = c724 - c725;
-            let c727: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.30588267334042885);
-            let c728: T = c726 - c727;
-            let c729: T = c691 - c694;
-            let c731: T = c729
-                * <T as ::mpc_runtime::Scalar>::constant(0.5102273167419235);
-            let c732: T = c675 + c731;
-            let c735: T = <T as ::mpc_runtime::Scalar>::constant(0.4865836069531309)
-                * c729;
-            let c736: T = c679 + c735;
-            let c740: T = c729
-                * <T as ::mpc_runtime::Scalar>::constant(3.0588267334042882);
-            let c741: T = c684 + c740;
-            let c748: T = self.obs[14usize][0usize];
-            let c749: T = self.obs[14usize][1usize];
-            let c750: T = self.obs[14usize][2usize];
-            let c751: T = reference.track[14usize][0usize];
-            let c772: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.018445763789283615);
-            let c773: T = c749 - c772;
-            let c774: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.02143754884821442);
-            let c775: T = c773 - c774;
-            let c776: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.5046824921280104);
-            let c777: T = c775 - c776;
-            let c780: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.05309198936999694);
-            let c781: T = c750 - c780;
-            let c782: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.05102273167419235);
-            let c783: T = c781 - c782;
-            let c784: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.35454103403574194);
-            let c785: T = c783 - c784;
-            let c786: T = c748 - c751;
-            let c788: T = c786
-                * <T as ::mpc_runtime::Scalar>::constant(0.5309198936999694);
-            let c789: T = c732 + c788;
-            let c792: T = <T as ::mpc_runtime::Scalar>::constant(0.5102273167419235)
-                * c786;
-            let c793: T = c736 + c792;
-            let c797: T = c786
-                * <T as ::mpc_runtime::Scalar>::constant(3.5454103403574195);
-            let c798: T = c741 + c797;
-            self.qp.g[0usize] = c789;
-            self.qp.g[1usize] = c793;
-            self.qp.g[2usize] = c798;
-            self.offset[0usize + 0usize] = c40;
-            self.offset[15usize + 0usize] = c40;
-            self.offset[30usize + 0usize] = c43;
-            self.offset[0usize + 1usize] = c68;
-            self.offset[15usize + 1usize] = c68;
-            self.offset[30usize + 1usize] = c73;
-            self.offset[0usize + 2usize] = c105;
-            self.offset[15usize + 2usize] = c105;
-            self.offset[30usize + 2usize] = c112;
-            self.offset[0usize + 3usize] = c150;
-            self.offset[15usize + 3usize] = c150;
-            self.offset[30usize + 3usize] = c158;
-            self.offset[0usize + 4usize] = c207;
-            self.offset[15usize + 4usize] = c207;
-            self.offset[30usize + 4usize] = c215;
-            self.offset[0usize + 5usize] = c264;
-            self.offset[15usize + 5usize] = c264;
-            self.offset[30usize + 5usize] = c272;
-            self.offset[0usize + 6usize] = c321;
-            self.offset[15usize + 6usize] = c321;
-            self.offset[30usize + 6usize] = c329;
-            self.offset[0usize + 7usize] = c378;
-            self.offset[15usize + 7usize] = c378;
-            self.offset[30usize + 7usize] = c386;
-            self.offset[0usize + 8usize] = c435;
-            self.offset[15usize + 8usize] = c435;
-            self.offset[30usize + 8usize] = c443;
-            self.offset[0usize + 9usize] = c492;
-            self.offset[15usize + 9usize] = c492;
-            self.offset[30usize + 9usize] = c500;
-            self.offset[0usize + 10usize] = c549;
-            self.offset[15usize + 10usize] = c549;
-            self.offset[30usize + 10usize] = c557;
-            self.offset[0usize + 11usize] = c606;
-            self.offset[15usize + 11usize] = c606;
-            self.offset[30usize + 11usize] = c614;
-            self.offset[0usize + 12usize] = c663;
-            self.offset[15usize + 12usize] = c663;
-            self.offset[30usize + 12usize] = c671;
-            self.offset[0usize + 13usize] = c720;
-            self.offset[15usize + 13usize] = c720;
-            self.offset[30usize + 13usize] = c728;
-            self.offset[0usize + 14usize] = c777;
-            self.offset[15usize + 14usize] = c777;
-            self.offset[30usize + 14usize] = c785;
-        }
-        for a in 0..3usize {
-            let mut s = <T as ::mpc_runtime::Real>::ZERO;
-            for b in 0..3usize {
-                s += self.qp.h[a][b] * self.ubar[b];
-            }
-            self.qp.g[a] -= s;
-        }
-        let mut lo = [-<T as ::mpc_runtime::Real>::INFINITY; 1usize];
-        let mut hi = [<T as ::mpc_runtime::Real>::INFINITY; 1usize];
-        lo[0usize] = ::mpc_runtime::Real::max(lo[0usize], -p[0usize]);
-        hi[0usize] = ::mpc_runtime::Real::min(hi[0usize], p[0usize]);
-        for j in 0..3usize {
-            for i in 0..1usize {
-                self.qp.lb[j * 1usize + i] = lo[i];
-                self.qp.ub[j * 1usize + i] = hi[i];
-            }
-        }
-        for k in 0..15usize {
-            let r = 0usize + k;
-            self.qp.lba[r] = -p[1usize] - self.offset[r];
-        }
-        for k in 0..15usize {
-            let r = 15usize + k;
-            self.qp.uba[r] = p[1usize] - self.offset[r];
-        }
-        for k in 0..15usize {
-            let r = 30usize + k;
-            self.qp.uba[r] = <T as ::mpc_runtime::Scalar>::constant(1.5)
-                - self.offset[r];
-        }
-        Ok(cost)
-    }
-    /// The QP's point for the nominal moves: the moves and the smallest slacks that
-    /// hold the soft rows (the violations).
-    fn nominal_point(&self) -> [T; 48usize] {
-        let mut z = [<T as ::mpc_runtime::Real>::ZERO; 48usize];
-        z[..3usize].copy_from_slice(&self.ubar);
-        for r in 0..45usize {
-            let mut v = <T as ::mpc_runtime::Real>::ZERO;
-            for c in 0..3usize {
-                v += self.qp.a[r][c] * self.ubar[c];
-            }
-            let s = if ::mpc_runtime::Real::is_finite(self.qp.uba[r]) {
-                v - self.qp.uba[r]
-            } else {
-                self.qp.lba[r] - v
-            };
-            z[3usize + r] = ::mpc_runtime::Real::max(
-                s,
-                <T as ::mpc_runtime::Real>::ZERO,
-            );
-        }
-        z
-    }
-    /// The scaled KKT residual of the current linearisation's point (`nominal_point`)
-    /// with the multipliers `y_bounds`, `y_rows` (convention `Hz + g + y_b + A'y_r
-    /// = 0`): stationarity and complementarity over `max(1, |grad|)`, and the
-    /// violation of the increment rows. The QP models the objective exactly to first
-    /// order, so this is the problem's own KKT residual.
-    #[allow(clippy::all)]
-    fn kkt_residual(
-        &self,
-        z: &[T; 48usize],
-        y_bounds: &[T; 48usize],
-        y_rows: &[T; 45usize],
-    ) -> T {
-        let hz = self.qp.hessian_times(z);
-        let grad: [T; 48usize] = ::core::array::from_fn(|i| hz[i] + self.qp.g[i]);
-        self.kkt_residual_with(&grad, z, y_bounds, y_rows)
-    }
-    /// [`Self::kkt_residual`] with the objective's gradient `grad` at `z` given.
-    #[allow(clippy::all)]
-    fn kkt_residual_with(
-        &self,
-        grad: &[T; 48usize],
-        z: &[T; 48usize],
-        y_bounds: &[T; 48usize],
-        y_rows: &[T; 45usize],
-    ) -> T {
-        let mut grad_norm = <T as ::mpc_runtime::Real>::ONE;
-        let mut stat = <T as ::mpc_runtime::Real>::ZERO;
-        let mut compl = <T as ::mpc_runtime::Real>::ZERO;
-        let mut primal = <T as ::mpc_runtime::Real>::ZERO;
-        let mut residual: [T; 48usize] = ::core::array::from_fn(|i| {
-            grad[i] + y_bounds[i]
-        });
-        self.qp.add_rows_transpose_times(y_rows, &mut residual);
-        for i in 0..48usize {
-            let gi = grad[i];
-            grad_norm = ::mpc_runtime::Real::max(
-                grad_norm,
-                ::mpc_runtime::Real::abs(gi),
-            );
-            stat = ::mpc_runtime::Real::max(stat, ::mpc_runtime::Real::abs(residual[i]));
-            let (lb, ub, y) = (self.qp.lb[i], self.qp.ub[i], y_bounds[i]);
-            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(ub)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    y
-                        * ::mpc_runtime::Real::max(
-                            ub - z[i],
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lb)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    -y
-                        * ::mpc_runtime::Real::max(
-                            z[i] - lb,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            primal = ::mpc_runtime::Real::max(
-                primal,
-                ::mpc_runtime::Real::max(lb - z[i], z[i] - ub),
-            );
-        }
-        let values = self.qp.rows_times(z);
-        for r in 0..45usize {
-            let (lo, hi, y, v) = (self.qp.lba[r], self.qp.uba[r], y_rows[r], values[r]);
-            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(hi)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    y
-                        * ::mpc_runtime::Real::max(
-                            hi - v,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lo)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    -y
-                        * ::mpc_runtime::Real::max(
-                            v - lo,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-        }
-        for r in 45usize..45usize {
-            let (lo, hi, v) = (self.qp.lba[r], self.qp.uba[r], values[r]);
-            primal = ::mpc_runtime::Real::max(
-                primal,
-                ::mpc_runtime::Real::max(lo - v, v - hi),
-            );
-        }
-        ::mpc_runtime::Real::max(
-            ::mpc_runtime::Real::max(stat, compl) / grad_norm,
-            primal,
-        )
+        self.solver.qp_at(moves, state, reference, params)
     }
     /// The objective of `moves` from `state`: the cost of the declared problem with
     /// the model simulated, the soft bounds' slacks at their smallest (the
     /// violations), and the penalties summed over their arrays' entries.
-    #[allow(clippy::all, unused_variables, unused_mut)]
     pub fn objective(
         state: &MassSpringState<T>,
         moves: &[[T; 1usize]; 3usize],
         reference: &MassSpringReference<T>,
         params: &MassSpringParams<T>,
     ) -> T {
-        Self::predict(state, moves, reference, params).0
-    }
-    /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
-    /// that `objective` alone stores none).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    #[inline(always)]
-    fn predict(
-        state: &MassSpringState<T>,
-        moves: &[[T; 1usize]; 3usize],
-        reference: &MassSpringReference<T>,
-        params: &MassSpringParams<T>,
-    ) -> (T, [[T; 2usize]; 15usize]) {
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut x = state.to_array();
-        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize];
-        for k in 0..15usize {
-            x = MassSpring::step(&x, &moves[k.min(2usize)], &p);
-            states[k] = x;
-            let obs = MassSpring::observed(&x, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
-            let v = -p[1usize] - obs[1usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
-            }
-            let v = obs[1usize] - p[1usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
-            }
-            let v = obs[2usize] - <T as ::mpc_runtime::Scalar>::constant(1.5);
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(50.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(0.5) * v * v;
-            }
-            if k + 1 == 15usize {}
-        }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.05) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.01) * d * d;
-        }
-        (cost, states)
+        <MassSpringKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            1usize,
+            3usize,
+            48usize,
+            45usize,
+        >>::predict(moves, state, reference, params)
+            .0
     }
     /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
     /// where the objective is differentiable (a soft bound exactly at its limit takes
     /// the side without its slack), by the adjoint: one pass simulating `moves` with
     /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
     /// gradient back. Overwrites the controller's linearisation (not its moves).
-    #[allow(clippy::all, unused_variables, unused_mut)]
     pub fn objective_gradient(
         &mut self,
         state: &MassSpringState<T>,
@@ -3451,344 +3495,42 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
         reference: &MassSpringReference<T>,
         params: &MassSpringParams<T>,
     ) -> Result<[T; 3usize], ::mpc_runtime::mpc::SolveError> {
-        Self::check(state, reference, params)?;
-        self.value_and_gradient(state, moves, reference, params).map(|(_, g)| g)
-    }
-    /// [`Self::objective`] and [`Self::objective_gradient`] in one pass (the
-    /// arguments checked by the caller).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    fn value_and_gradient(
-        &mut self,
-        state: &MassSpringState<T>,
-        moves: &[[T; 1usize]; 3usize],
-        reference: &MassSpringReference<T>,
-        params: &MassSpringParams<T>,
-    ) -> Result<(T, [T; 3usize]), ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
-        };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..15usize {
-            let (next, jac) = MassSpring::linearize(
-                &self.xbar[k],
-                &moves[k.min(2usize)],
-                &p,
-            );
-            self.jac[k] = jac;
-            let (obs, obs_jac) = MassSpring::observe(&next, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
-            let v = -p[1usize] - obs[1usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
-            }
-            let v = obs[1usize] - p[1usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
-            }
-            let v = obs[2usize] - <T as ::mpc_runtime::Scalar>::constant(1.5);
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(50.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(0.5) * v * v;
-            }
-            if k + 1 == 15usize {}
-            finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
-                & finite(&obs_jac);
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            self.xbar[k + 1] = next;
-        }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
-        let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
-        for k in (0..15usize).rev() {
-            let obs = &self.obs[k];
-            let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
-            dy[0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(20.0)
-                    * (obs[0usize] - reference.track[k][0usize]);
-            let v = -p[1usize] - obs[1usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                dy[1usize]
-                    += -<T as ::mpc_runtime::Real>::ONE
-                        * (<T as ::mpc_runtime::Scalar>::constant(100.0)
-                            + <T as ::mpc_runtime::Scalar>::constant(2.0) * v);
-            }
-            let v = obs[1usize] - p[1usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                dy[1usize]
-                    += <T as ::mpc_runtime::Real>::ONE
-                        * (<T as ::mpc_runtime::Scalar>::constant(100.0)
-                            + <T as ::mpc_runtime::Scalar>::constant(2.0) * v);
-            }
-            let v = obs[2usize] - <T as ::mpc_runtime::Scalar>::constant(1.5);
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                dy[2usize]
-                    += <T as ::mpc_runtime::Real>::ONE
-                        * (<T as ::mpc_runtime::Scalar>::constant(50.0)
-                            + <T as ::mpc_runtime::Scalar>::constant(1.0) * v);
-            }
-            if k + 1 == 15usize {}
-            let c: [[T; 2usize]; 3usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(2.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                ],
-            ];
-            for o in 0..3usize {
-                for i in 0..2usize {
-                    lambda[i] += dy[o] * c[o][i];
-                }
-            }
-            let b: [[T; 1usize]; 2usize] = [
-                [<T as ::mpc_runtime::Scalar>::constant(0.0006250000000000001)],
-                [<T as ::mpc_runtime::Scalar>::constant(0.04975)],
-            ];
-            let m = k.min(2usize);
-            for i in 0..1usize {
-                for r in 0..2usize {
-                    grad[m * 1usize + i] += b[r][i] * lambda[r];
-                }
-            }
-            let a: [[T; 2usize]; 2usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.99875),
-                    <T as ::mpc_runtime::Scalar>::constant(0.04975),
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(-0.0995),
-                    <T as ::mpc_runtime::Scalar>::constant(0.97885),
-                ],
-            ];
-            lambda = ::core::array::from_fn(|i| {
-                let mut s = <T as ::mpc_runtime::Real>::ZERO;
-                for r in 0..2usize {
-                    s += a[r][i] * lambda[r];
-                }
-                s
-            });
-        }
-        for j in 0..3usize {
-            let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            grad[j * 1usize + 0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.1)
-                    * (moves[j][0usize] - uref[0usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.02)
-                        * (moves[j][0usize] - previous);
-            if j > 0 {
-                grad[(j - 1) * 1usize + 0usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.02)
-                        * (moves[j][0usize] - previous);
-            }
-        }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.05) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.01) * d * d;
-        }
-        if !finite(&grad) {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        Ok((cost, grad))
+        <MassSpringKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            1usize,
+            3usize,
+            48usize,
+            45usize,
+        >>::check(state, reference, params)?;
+        let (_, grad) = <MassSpringKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            1usize,
+            3usize,
+            48usize,
+            45usize,
+        >>::value_and_gradient(
+            &mut self.solver.kernels,
+            moves,
+            state,
+            reference,
+            params,
+        )?;
+        Ok(::core::array::from_fn(|c| grad[c / 1usize][c % 1usize]))
     }
     ///Solves one step: solves the QP of the linear model exactly. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    #[allow(clippy::all, unused_variables, unused_mut)]
     pub fn solve(
         &mut self,
         state: &MassSpringState<T>,
         reference: &MassSpringReference<T>,
         params: &MassSpringParams<T>,
     ) -> Result<MassSpringStep<T>, ::mpc_runtime::mpc::SolveError> {
-        use ::mpc_runtime::mpc::SolveError;
-        Self::check(state, reference, params)?;
-        let warm = self.solver.warm_start();
-        self.ubar.copy_from_slice(self.start.as_flattened());
-        let mut merit = self.linearize_at(state, reference, params)?;
-        let mut operations = MassSpring::GENERATED_OPERATIONS;
-        let to_moves = |u: &[T; 3usize]| -> [[T; 1usize]; 3usize] {
-            ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * 1usize + i]))
-        };
-        let mut iterations = 0;
-        let mut qp_iterations = 0;
-        let mut qp_operations = 0;
-        let mut step_length = <T as ::mpc_runtime::Real>::ONE;
-        let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
-        let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
-        let mut converged = false;
-        loop {
-            if false && iterations > 0 {
-                let z0 = self.nominal_point();
-                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                if kkt <= <T as ::mpc_runtime::Scalar>::constant(0.0) {
-                    converged = true;
-                    break;
-                }
-            }
-            if iterations == 1usize {
-                break;
-            }
-            let solution = *self
-                .solver
-                .solve_factored(
-                    &self.qp,
-                    &self.factor,
-                    ::mpc_runtime::qp::Start::Previous,
-                );
-            qp_operations += self.solver.operations();
-            qp_iterations += solution.iterations;
-            if let Some(e) = SolveError::from_qp(solution.status) {
-                if iterations == 0 {
-                    return Err(e);
-                }
-                break;
-            }
-            let qp_converged = solution.status == ::mpc_runtime::qp::QpStatus::Solved;
-            max_row_violation = solution.max_row_violation;
-            self.z = solution.z;
-            self.y_bounds = solution.y_bounds;
-            self.y_rows = solution.y_rows;
-            let qp_objective = solution.objective;
-            iterations += 1;
-            if !false {
-                let z0 = self.nominal_point();
-                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                for c in 0..3usize {
-                    self.ubar[c] = self.z[c];
-                }
-                converged = qp_converged;
-                break;
-            }
-            let z0 = self.nominal_point();
-            let predicted = self.qp.objective(&z0) - qp_objective;
-            let small = T::from_f64(1e-12)
-                * (<T as ::mpc_runtime::Real>::ONE + ::mpc_runtime::Real::abs(merit));
-            let start = self.ubar;
-            let enough = |trial_merit: T, alpha: T| {
-                trial_merit <= merit - T::from_f64(1e-4) * alpha * predicted
-                    || predicted <= small
-            };
-            let mut alpha = <T as ::mpc_runtime::Real>::ONE;
-            let mut trial: [T; 3usize] = ::core::array::from_fn(|c| self.z[c]);
-            self.ubar = trial;
-            let full = self.linearize_at(state, reference, params);
-            operations += MassSpring::GENERATED_OPERATIONS;
-            let mut trial_merit = full.unwrap_or(<T as ::mpc_runtime::Real>::INFINITY);
-            let mut linearised = full.is_ok();
-            if !enough(trial_merit, alpha) {
-                linearised = false;
-                for _ in 1..30 {
-                    alpha = alpha * T::from_f64(0.5);
-                    for c in 0..3usize {
-                        trial[c] = start[c] + alpha * (self.z[c] - start[c]);
-                    }
-                    trial_merit = Self::objective(
-                        state,
-                        &to_moves(&trial),
-                        reference,
-                        params,
-                    );
-                    operations += MassSpring::OBJECTIVE_OPERATIONS;
-                    if enough(trial_merit, alpha) {
-                        break;
-                    }
-                }
-            }
-            step_length = alpha;
-            self.ubar = trial;
-            merit = trial_merit;
-            if !linearised {
-                operations += MassSpring::GENERATED_OPERATIONS;
-                if self.linearize_at(state, reference, params).is_err() {
-                    self.solver.restore_warm_start(&warm);
-                    return Err(SolveError::ModelNonFinite);
-                }
-            }
-        }
-        let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
-        {
-            let p = params.scalars();
-            for j in 0..3usize {
-                for i in 0..1usize {
-                    let v = j * 1usize + i;
-                    let (mut lo, mut hi) = (self.qp.lb[v], self.qp.ub[v]);
-                    self.moves[j][i] = ::mpc_runtime::Real::min(
-                        ::mpc_runtime::Real::max(self.ubar[v], lo),
-                        hi,
-                    );
-                    bound_projection = ::mpc_runtime::Real::max(
-                        bound_projection,
-                        ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
-                    );
-                }
-            }
-        }
-        let projected = bound_projection != <T as ::mpc_runtime::Real>::ZERO || !false;
-        let mut states: [MassSpringState<T>; 15usize] = ::core::array::from_fn(|k| MassSpringState::from_array(
-            self.xbar[k + 1],
-        ));
-        let mut objective = merit;
-        if projected {
-            operations += MassSpring::OBJECTIVE_OPERATIONS;
-            let (value, predicted) = Self::predict(
-                state,
-                &self.moves,
-                reference,
-                params,
-            );
-            objective = value;
-            states = predicted.map(MassSpringState::from_array);
-        }
-        let slacks: [T; 45usize] = if false {
-            let z0 = self.nominal_point();
-            ::core::array::from_fn(|s| z0[3usize + s])
-        } else {
-            ::core::array::from_fn(|s| self.z[3usize + s])
-        };
-        self.start = self.moves;
-        ::mpc_runtime::mpc::WarmStart::Shift.apply(&mut self.start);
-        let status = if converged {
-            ::mpc_runtime::mpc::Status::Converged
-        } else {
-            ::mpc_runtime::mpc::Status::MaxIterations
-        };
-        Ok(MassSpringStep {
-            input: MassSpringInput::from_array(self.moves[0]),
-            moves: self.moves.map(MassSpringInput::from_array),
-            states,
-            slacks,
-            objective,
-            iterations,
-            qp_iterations,
-            kkt_residual: kkt,
-            step_length,
-            status,
-            max_row_violation,
-            bound_projection,
-            operations: operations + qp_operations,
-        })
+        self.solver
+            .solve_once(::mpc_runtime::mpc::WarmStart::Shift, state, reference, params)
+            .map(::mpc_runtime::__private::step)
     }
 }
 #[allow(clippy::identity_op)]
@@ -3853,9 +3595,12 @@ for MassSpring<T> {
         if moves.len() != 3usize {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
-        self.start = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
-            moves[j * 1usize + i]
-        }));
+        self.solver
+            .set_start(
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    moves[j * 1usize + i]
+                })),
+            );
         Ok(())
     }
     fn reset(&mut self) {

@@ -7,20 +7,16 @@
 ///The controller's workspace: its QP (64 variables, 60 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`MassSpringDamper::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct MassSpringDamper<T = f64> {
-    qp: ::mpc_runtime::qp::QpProblem<T, 64usize, 60usize>,
-    solver: ::mpc_runtime::qp::SoftQpSolver<T, 64usize, 4usize, 60usize>,
-    factor: ::mpc_runtime::qp::QpFactor<T, 64usize>,
-    moves: [[T; 1usize]; 4usize],
-    start: [[T; 1usize]; 4usize],
-    ubar: [T; 4usize],
-    xbar: [[T; 2usize]; 31usize],
-    jac: [[T; 0usize]; 30usize],
-    obs: [[T; 2usize]; 30usize],
-    obs_jac: [[T; 0usize]; 30usize],
-    offset: [T; 60usize],
-    z: [T; 64usize],
-    y_bounds: [T; 64usize],
-    y_rows: [T; 60usize],
+    solver: ::mpc_runtime::__private::Solver<
+        T,
+        MassSpringDamperKernels<T>,
+        ::mpc_runtime::qp::SoftQpSolver<T, 64usize, 4usize, 60usize>,
+        1usize,
+        4usize,
+        4usize,
+        64usize,
+        60usize,
+    >,
 }
 ///The states of [`MassSpringDamper`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -44,6 +40,14 @@ impl<S: Copy> MassSpringDamperState<S> {
         }
     }
 }
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for MassSpringDamperState<S> {
+    fn to_array(&self) -> [S; 2usize] {
+        MassSpringDamperState::to_array(self)
+    }
+    fn from_array(values: [S; 2usize]) -> Self {
+        MassSpringDamperState::from_array(values)
+    }
+}
 ///The inputs of [`MassSpringDamper`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct MassSpringDamperInput<S = f64> {
@@ -59,6 +63,14 @@ impl<S: Copy> MassSpringDamperInput<S> {
     #[allow(unused_variables)]
     pub fn from_array(values: [S; 1usize]) -> Self {
         Self { f: values[0usize] }
+    }
+}
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 1usize> for MassSpringDamperInput<S> {
+    fn to_array(&self) -> [S; 1usize] {
+        MassSpringDamperInput::to_array(self)
+    }
+    fn from_array(values: [S; 1usize]) -> Self {
+        MassSpringDamperInput::from_array(values)
     }
 }
 ///The run-time parameters of [`MassSpringDamper`], given at each solve.
@@ -355,6 +367,2044 @@ impl<T> ::mpc_runtime::mpc::Model for MassSpringDamper<T> {
         let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
         let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
         panic!("{} has no penalty {j}", "MassSpringDamper")
+    }
+}
+///The kernels of [`MassSpringDamper`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct MassSpringDamperKernels<T> {
+    xbar: [[T; 2usize]; 31usize],
+    jac: [[T; 0usize]; 30usize],
+    obs: [[T; 2usize]; 30usize],
+    obs_jac: [[T; 0usize]; 30usize],
+    offset: [T; 60usize],
+    factor: ::mpc_runtime::qp::QpFactor<T, 64usize>,
+}
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+for MassSpringDamperKernels<T> {
+    fn default() -> Self {
+        Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 31usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 30usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 60usize],
+            factor: ::mpc_runtime::__private::factor_from_rows_of_l_inv(
+                MassSpringDamper::FACTOR
+                    .map(|row| row.map(<T as ::mpc_runtime::Real>::from_f64)),
+            ),
+        }
+    }
+}
+#[allow(clippy::all, unused_variables, unused_mut)]
+impl<
+    T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+> ::mpc_runtime::__private::Kernels<T, 1usize, 4usize, 64usize, 60usize>
+for MassSpringDamperKernels<T> {
+    type State = MassSpringDamperState<T>;
+    type Reference = MassSpringDamperReference<T>;
+    type Params = MassSpringDamperParams<T>;
+    type States = [[T; 2usize]; 30usize];
+    const LINEARIZATION_OPERATIONS: usize = MassSpringDamper::GENERATED_OPERATIONS;
+    const GRADIENT_OPERATIONS: usize = MassSpringDamper::GRADIENT_OPERATIONS;
+    const OBJECTIVE_OPERATIONS: usize = MassSpringDamper::OBJECTIVE_OPERATIONS;
+    fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 64usize, 60usize>) {
+        qp.h[0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.802037857634591);
+        qp.h[1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.48008281907086053,
+        );
+        qp.h[0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.48008281907086053,
+        );
+        qp.h[1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.8035336690164191,
+        );
+        qp.h[2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.5727509208788999,
+        );
+        qp.h[0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.5727509208788999,
+        );
+        qp.h[2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.48133270592142413,
+        );
+        qp.h[1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.48133270592142413,
+        );
+        qp.h[2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.8043385083748305,
+        );
+        qp.h[3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(5.955403928742563);
+        qp.h[0usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(5.955403928742563);
+        qp.h[3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(6.479903884705138);
+        qp.h[1usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(6.479903884705138);
+        qp.h[3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(6.859751704701009);
+        qp.h[2usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(6.859751704701009);
+        qp.h[3usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(151.7101884125776);
+        qp.a[0usize + 0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.04893153333333333,
+        );
+        qp.a[0usize + 0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[0usize + 0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[0usize + 0usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[30usize + 0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.04893153333333333,
+        );
+        qp.a[30usize + 0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[30usize + 0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[30usize + 0usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[0usize + 1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0465336487616969,
+        );
+        qp.a[0usize + 1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.04893153333333333,
+        );
+        qp.a[0usize + 1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[0usize + 1usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[30usize + 1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0465336487616969,
+        );
+        qp.a[30usize + 1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.04893153333333333,
+        );
+        qp.a[30usize + 1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[30usize + 1usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[0usize + 2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.04377401419856881,
+        );
+        qp.a[0usize + 2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0465336487616969,
+        );
+        qp.a[0usize + 2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.04893153333333333,
+        );
+        qp.a[0usize + 2usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[30usize + 2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.04377401419856881,
+        );
+        qp.a[30usize + 2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0465336487616969,
+        );
+        qp.a[30usize + 2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.04893153333333333,
+        );
+        qp.a[30usize + 2usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[0usize + 3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0406938431542533,
+        );
+        qp.a[0usize + 3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.04377401419856881,
+        );
+        qp.a[0usize + 3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0465336487616969,
+        );
+        qp.a[0usize + 3usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.04893153333333333,
+        );
+        qp.a[30usize + 3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0406938431542533,
+        );
+        qp.a[30usize + 3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.04377401419856881,
+        );
+        qp.a[30usize + 3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0465336487616969,
+        );
+        qp.a[30usize + 3usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.04893153333333333,
+        );
+        qp.a[0usize + 4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.03733587262211058,
+        );
+        qp.a[0usize + 4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0406938431542533,
+        );
+        qp.a[0usize + 4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.04377401419856881,
+        );
+        qp.a[0usize + 4usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.09546518209503023,
+        );
+        qp.a[30usize + 4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.03733587262211058,
+        );
+        qp.a[30usize + 4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0406938431542533,
+        );
+        qp.a[30usize + 4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.04377401419856881,
+        );
+        qp.a[30usize + 4usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.09546518209503023,
+        );
+        qp.a[0usize + 5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.03374388475625028,
+        );
+        qp.a[0usize + 5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.03733587262211058,
+        );
+        qp.a[0usize + 5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0406938431542533,
+        );
+        qp.a[0usize + 5usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.13923919629359904,
+        );
+        qp.a[30usize + 5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.03374388475625028,
+        );
+        qp.a[30usize + 5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.03733587262211058,
+        );
+        qp.a[30usize + 5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0406938431542533,
+        );
+        qp.a[30usize + 5usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.13923919629359904,
+        );
+        qp.a[0usize + 6usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.029962237067660862,
+        );
+        qp.a[0usize + 6usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.03374388475625028,
+        );
+        qp.a[0usize + 6usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.03733587262211058,
+        );
+        qp.a[0usize + 6usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.17993303944785233,
+        );
+        qp.a[30usize + 6usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.029962237067660862,
+        );
+        qp.a[30usize + 6usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.03374388475625028,
+        );
+        qp.a[30usize + 6usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.03733587262211058,
+        );
+        qp.a[30usize + 6usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.17993303944785233,
+        );
+        qp.a[0usize + 7usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.026035405406239772,
+        );
+        qp.a[0usize + 7usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.029962237067660862,
+        );
+        qp.a[0usize + 7usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.03374388475625028,
+        );
+        qp.a[0usize + 7usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.2172689120699629,
+        );
+        qp.a[30usize + 7usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.026035405406239772,
+        );
+        qp.a[30usize + 7usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.029962237067660862,
+        );
+        qp.a[30usize + 7usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.03374388475625028,
+        );
+        qp.a[30usize + 7usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.2172689120699629,
+        );
+        qp.a[0usize + 8usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.022007543703629086,
+        );
+        qp.a[0usize + 8usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.026035405406239772,
+        );
+        qp.a[0usize + 8usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.029962237067660862,
+        );
+        qp.a[0usize + 8usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.2510127968262132,
+        );
+        qp.a[30usize + 8usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.022007543703629086,
+        );
+        qp.a[30usize + 8usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.026035405406239772,
+        );
+        qp.a[30usize + 8usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.029962237067660862,
+        );
+        qp.a[30usize + 8usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.2510127968262132,
+        );
+        qp.a[0usize + 9usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.01792206413174054,
+        );
+        qp.a[0usize + 9usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.022007543703629086,
+        );
+        qp.a[0usize + 9usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.026035405406239772,
+        );
+        qp.a[0usize + 9usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.28097503389387407,
+        );
+        qp.a[30usize + 9usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.01792206413174054,
+        );
+        qp.a[30usize + 9usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.022007543703629086,
+        );
+        qp.a[30usize + 9usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.026035405406239772,
+        );
+        qp.a[30usize + 9usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.28097503389387407,
+        );
+        qp.a[0usize + 10usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.013821240988583519,
+        );
+        qp.a[0usize + 10usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.01792206413174054,
+        );
+        qp.a[0usize + 10usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.022007543703629086,
+        );
+        qp.a[0usize + 10usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.30701043930011385,
+        );
+        qp.a[30usize + 10usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.013821240988583519,
+        );
+        qp.a[30usize + 10usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.01792206413174054,
+        );
+        qp.a[30usize + 10usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.022007543703629086,
+        );
+        qp.a[30usize + 10usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.30701043930011385,
+        );
+        qp.a[0usize + 11usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0097458412607637,
+        );
+        qp.a[0usize + 11usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.013821240988583519,
+        );
+        qp.a[0usize + 11usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.01792206413174054,
+        );
+        qp.a[0usize + 11usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.3290179830037429,
+        );
+        qp.a[30usize + 11usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0097458412607637,
+        );
+        qp.a[30usize + 11usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.013821240988583519,
+        );
+        qp.a[30usize + 11usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.01792206413174054,
+        );
+        qp.a[30usize + 11usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.3290179830037429,
+        );
+        qp.a[0usize + 12usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.005734784435090292,
+        );
+        qp.a[0usize + 12usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0097458412607637,
+        );
+        qp.a[0usize + 12usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.013821240988583519,
+        );
+        qp.a[0usize + 12usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.34694004713548343,
+        );
+        qp.a[30usize + 12usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.005734784435090292,
+        );
+        qp.a[30usize + 12usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0097458412607637,
+        );
+        qp.a[30usize + 12usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.013821240988583519,
+        );
+        qp.a[30usize + 12usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.34694004713548343,
+        );
+        qp.a[0usize + 13usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0018248337443842436,
+        );
+        qp.a[0usize + 13usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.005734784435090292,
+        );
+        qp.a[0usize + 13usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0097458412607637,
+        );
+        qp.a[0usize + 13usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.36076128812406694,
+        );
+        qp.a[30usize + 13usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0018248337443842436,
+        );
+        qp.a[30usize + 13usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.005734784435090292,
+        );
+        qp.a[30usize + 13usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0097458412607637,
+        );
+        qp.a[30usize + 13usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.36076128812406694,
+        );
+        qp.a[0usize + 14usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.0019496793609797994,
+        );
+        qp.a[0usize + 14usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0018248337443842436,
+        );
+        qp.a[0usize + 14usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.005734784435090292,
+        );
+        qp.a[0usize + 14usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.3705071293848306,
+        );
+        qp.a[30usize + 14usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.0019496793609797994,
+        );
+        qp.a[30usize + 14usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0018248337443842436,
+        );
+        qp.a[30usize + 14usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.005734784435090292,
+        );
+        qp.a[30usize + 14usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.3705071293848306,
+        );
+        qp.a[0usize + 15usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.005557096119939996,
+        );
+        qp.a[0usize + 15usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.0019496793609797994,
+        );
+        qp.a[0usize + 15usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0018248337443842436,
+        );
+        qp.a[0usize + 15usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.3762419138199209,
+        );
+        qp.a[30usize + 15usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.005557096119939996,
+        );
+        qp.a[30usize + 15usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.0019496793609797994,
+        );
+        qp.a[30usize + 15usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.0018248337443842436,
+        );
+        qp.a[30usize + 15usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.3762419138199209,
+        );
+        qp.a[0usize + 16usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.008968635743996482,
+        );
+        qp.a[0usize + 16usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.005557096119939996,
+        );
+        qp.a[0usize + 16usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.0019496793609797994,
+        );
+        qp.a[0usize + 16usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.37806674756430514,
+        );
+        qp.a[30usize + 16usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.008968635743996482,
+        );
+        qp.a[30usize + 16usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.005557096119939996,
+        );
+        qp.a[30usize + 16usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.0019496793609797994,
+        );
+        qp.a[30usize + 16usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.37806674756430514,
+        );
+        qp.a[0usize + 17usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.012158564463021514,
+        );
+        qp.a[0usize + 17usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.008968635743996482,
+        );
+        qp.a[0usize + 17usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.005557096119939996,
+        );
+        qp.a[0usize + 17usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.37611706820332536,
+        );
+        qp.a[30usize + 17usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.012158564463021514,
+        );
+        qp.a[30usize + 17usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.008968635743996482,
+        );
+        qp.a[30usize + 17usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.005557096119939996,
+        );
+        qp.a[30usize + 17usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.37611706820332536,
+        );
+        qp.a[0usize + 18usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.015104328098803348,
+        );
+        qp.a[0usize + 18usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.012158564463021514,
+        );
+        qp.a[0usize + 18usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.008968635743996482,
+        );
+        qp.a[0usize + 18usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.37055997208338537,
+        );
+        qp.a[30usize + 18usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.015104328098803348,
+        );
+        qp.a[30usize + 18usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.012158564463021514,
+        );
+        qp.a[30usize + 18usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.008968635743996482,
+        );
+        qp.a[30usize + 18usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.37055997208338537,
+        );
+        qp.a[0usize + 19usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.0177866482979305,
+        );
+        qp.a[0usize + 19usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.015104328098803348,
+        );
+        qp.a[0usize + 19usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.012158564463021514,
+        );
+        qp.a[0usize + 19usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.3615913363393889,
+        );
+        qp.a[30usize + 19usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.0177866482979305,
+        );
+        qp.a[30usize + 19usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.015104328098803348,
+        );
+        qp.a[30usize + 19usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.012158564463021514,
+        );
+        qp.a[30usize + 19usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.3615913363393889,
+        );
+        qp.a[0usize + 20usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.020189582906399925,
+        );
+        qp.a[0usize + 20usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.0177866482979305,
+        );
+        qp.a[0usize + 20usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.015104328098803348,
+        );
+        qp.a[0usize + 20usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.3494327718763674,
+        );
+        qp.a[30usize + 20usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.020189582906399925,
+        );
+        qp.a[30usize + 20usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.0177866482979305,
+        );
+        qp.a[30usize + 20usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.015104328098803348,
+        );
+        qp.a[30usize + 20usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.3494327718763674,
+        );
+        qp.a[0usize + 21usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.022300551300630765,
+        );
+        qp.a[0usize + 21usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.020189582906399925,
+        );
+        qp.a[0usize + 21usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.0177866482979305,
+        );
+        qp.a[0usize + 21usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.33432844377756404,
+        );
+        qp.a[30usize + 21usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.022300551300630765,
+        );
+        qp.a[30usize + 21usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.020189582906399925,
+        );
+        qp.a[30usize + 21usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.0177866482979305,
+        );
+        qp.a[30usize + 21usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.33432844377756404,
+        );
+        qp.a[0usize + 22usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.0241103258008544,
+        );
+        qp.a[0usize + 22usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.022300551300630765,
+        );
+        qp.a[0usize + 22usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.020189582906399925,
+        );
+        qp.a[0usize + 22usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.3165417954796335,
+        );
+        qp.a[30usize + 22usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.0241103258008544,
+        );
+        qp.a[30usize + 22usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.022300551300630765,
+        );
+        qp.a[30usize + 22usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.020189582906399925,
+        );
+        qp.a[30usize + 22usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.3165417954796335,
+        );
+        qp.a[0usize + 23usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.02561299058090667,
+        );
+        qp.a[0usize + 23usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.0241103258008544,
+        );
+        qp.a[0usize + 23usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.022300551300630765,
+        );
+        qp.a[0usize + 23usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.2963522125732336,
+        );
+        qp.a[30usize + 23usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.02561299058090667,
+        );
+        qp.a[30usize + 23usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.0241103258008544,
+        );
+        qp.a[30usize + 23usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.022300551300630765,
+        );
+        qp.a[30usize + 23usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.2963522125732336,
+        );
+        qp.a[0usize + 24usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.026805869751358888,
+        );
+        qp.a[0usize + 24usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.02561299058090667,
+        );
+        qp.a[0usize + 24usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.0241103258008544,
+        );
+        qp.a[0usize + 24usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.27405166127260283,
+        );
+        qp.a[30usize + 24usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.026805869751358888,
+        );
+        qp.a[30usize + 24usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.02561299058090667,
+        );
+        qp.a[30usize + 24usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.0241103258008544,
+        );
+        qp.a[30usize + 24usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.27405166127260283,
+        );
+        qp.a[0usize + 25usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.02768942652910133,
+        );
+        qp.a[0usize + 25usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.026805869751358888,
+        );
+        qp.a[0usize + 25usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.02561299058090667,
+        );
+        qp.a[0usize + 25usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.2499413354717484,
+        );
+        qp.a[30usize + 25usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.02768942652910133,
+        );
+        qp.a[30usize + 25usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.026805869751358888,
+        );
+        qp.a[30usize + 25usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.02561299058090667,
+        );
+        qp.a[30usize + 25usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.2499413354717484,
+        );
+        qp.a[0usize + 26usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.028267135614671608,
+        );
+        qp.a[0usize + 26usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.02768942652910133,
+        );
+        qp.a[0usize + 26usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.026805869751358888,
+        );
+        qp.a[0usize + 26usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.22432834489084172,
+        );
+        qp.a[30usize + 26usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.028267135614671608,
+        );
+        qp.a[30usize + 26usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.02768942652910133,
+        );
+        qp.a[30usize + 26usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.026805869751358888,
+        );
+        qp.a[30usize + 26usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.22432834489084172,
+        );
+        qp.a[0usize + 27usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.028545331077859313,
+        );
+        qp.a[0usize + 27usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.028267135614671608,
+        );
+        qp.a[0usize + 27usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.02768942652910133,
+        );
+        qp.a[0usize + 27usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.19752247513948284,
+        );
+        qp.a[30usize + 27usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.028545331077859313,
+        );
+        qp.a[30usize + 27usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.028267135614671608,
+        );
+        qp.a[30usize + 27usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.02768942652910133,
+        );
+        qp.a[30usize + 27usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.19752247513948284,
+        );
+        qp.a[0usize + 28usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.02853303220179662,
+        );
+        qp.a[0usize + 28usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.028545331077859313,
+        );
+        qp.a[0usize + 28usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.028267135614671608,
+        );
+        qp.a[0usize + 28usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.1698330486103815,
+        );
+        qp.a[30usize + 28usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.02853303220179662,
+        );
+        qp.a[30usize + 28usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.028545331077859313,
+        );
+        qp.a[30usize + 28usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.028267135614671608,
+        );
+        qp.a[30usize + 28usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.1698330486103815,
+        );
+        qp.a[0usize + 29usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.028241749855555744,
+        );
+        qp.a[0usize + 29usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.02853303220179662,
+        );
+        qp.a[0usize + 29usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.028545331077859313,
+        );
+        qp.a[0usize + 29usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.1415659129957099,
+        );
+        qp.a[30usize + 29usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.028241749855555744,
+        );
+        qp.a[30usize + 29usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.02853303220179662,
+        );
+        qp.a[30usize + 29usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            -0.028545331077859313,
+        );
+        qp.a[30usize + 29usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.1415659129957099,
+        );
+        for k in 0..30usize {
+            let (v, r) = (4usize + 0usize + k, 0usize + k);
+            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(4.0);
+            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(200.0);
+            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
+        }
+        for k in 0..30usize {
+            let (v, r) = (4usize + 30usize + k, 30usize + k);
+            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(4.0);
+            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(200.0);
+            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(-1.0);
+        }
+    }
+    fn check(
+        state: &MassSpringDamperState<T>,
+        reference: &MassSpringDamperReference<T>,
+        params: &MassSpringDamperParams<T>,
+    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+        use ::mpc_runtime::mpc::{Argument, SolveError};
+        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+        if !finite(&state.to_array()) {
+            return Err(SolveError::NonFinite(Argument::State));
+        }
+        if !reference.track.iter().all(|r| finite(r))
+            || !finite(&reference.input.to_array())
+        {
+            return Err(SolveError::NonFinite(Argument::Reference));
+        }
+        if !finite(&reference.previous_input.to_array()) {
+            return Err(SolveError::NonFinite(Argument::PreviousInput));
+        }
+        if !params.is_finite() {
+            return Err(SolveError::NonFinite(Argument::Params));
+        }
+        Ok(())
+    }
+    fn linearize(
+        &mut self,
+        moves: &[[T; 1usize]; 4usize],
+        state: &MassSpringDamperState<T>,
+        reference: &MassSpringDamperReference<T>,
+        params: &MassSpringDamperParams<T>,
+    ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+        let finite = |v: &[T]| {
+            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+        };
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut finite_model = true;
+        self.xbar[0] = state.to_array();
+        for k in 0..30usize {
+            let u = moves[k.min(3usize)];
+            let next = MassSpringDamper::step(&self.xbar[k], &u, &p);
+            let (obs, obs_jac) = MassSpringDamper::observe(&next, &p);
+            finite_model = finite_model & finite(&next) & finite(&obs)
+                & finite(&obs_jac);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(50.0) * e * e;
+            let v = <T as ::mpc_runtime::Scalar>::constant(-0.8) - obs[1usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(200.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(2.0) * v * v;
+            }
+            let v = obs[1usize] - <T as ::mpc_runtime::Scalar>::constant(0.8);
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(200.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(2.0) * v * v;
+            }
+            if k == 29usize {
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            }
+            self.obs[k] = obs;
+            self.obs_jac[k] = obs_jac;
+            self.xbar[k + 1] = next;
+        }
+        for j in 0..4usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+        }
+        if !finite_model {
+            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+        }
+        Ok(cost)
+    }
+    fn condense(
+        &mut self,
+        qp: &mut ::mpc_runtime::qp::QpProblem<T, 64usize, 60usize>,
+        moves: &[[T; 1usize]; 4usize],
+        reference: &MassSpringDamperReference<T>,
+    ) {
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        {
+            let c0: T = moves[0usize][0usize];
+            let c1: T = moves[1usize][0usize];
+            let c2: T = moves[2usize][0usize];
+            let c3: T = moves[3usize][0usize];
+            let c4: T = uref[0usize];
+            let c5: T = uprev[0usize];
+            let c9: T = c4 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
+            let c11: T = c5 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
+            let c12: T = c9 + c11;
+            let c14: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.22000000000000003);
+            let c15: T = c12 + c14;
+            let c16: T = c1 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
+            let c17: T = c15 + c16;
+            let c18: T = c0 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
+            let c19: T = c9 + c18;
+            let c20: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.22000000000000003);
+            let c21: T = c19 + c20;
+            let c22: T = c2 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
+            let c23: T = c21 + c22;
+            let c24: T = c9 + c16;
+            let c25: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.22000000000000003);
+            let c26: T = c24 + c25;
+            let c27: T = c3 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
+            let c28: T = c26 + c27;
+            let c29: T = c9 + c22;
+            let c30: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.12000000000000001);
+            let c31: T = c29 + c30;
+            let c38: T = self.obs[0usize][0usize];
+            let c39: T = self.obs[0usize][1usize];
+            let c40: T = reference.track[0usize][0usize];
+            let c44: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.04893153333333333);
+            let c45: T = c39 - c44;
+            let c46: T = c38 - c40;
+            let c49: T = c46
+                * <T as ::mpc_runtime::Scalar>::constant(0.12324583333333332);
+            let c50: T = c17 + c49;
+            let c53: T = self.obs[1usize][0usize];
+            let c54: T = self.obs[1usize][1usize];
+            let c55: T = reference.track[1usize][0usize];
+            let c67: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.0465336487616969);
+            let c68: T = c54 - c67;
+            let c69: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.04893153333333333);
+            let c70: T = c68 - c69;
+            let c71: T = c53 - c55;
+            let c73: T = c71
+                * <T as ::mpc_runtime::Scalar>::constant(0.3620677473510833);
+            let c74: T = c50 + c73;
+            let c77: T = <T as ::mpc_runtime::Scalar>::constant(0.12324583333333332)
+                * c71;
+            let c78: T = c23 + c77;
+            let c81: T = self.obs[2usize][0usize];
+            let c82: T = self.obs[2usize][1usize];
+            let c83: T = reference.track[2usize][0usize];
+            let c97: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.04377401419856881);
+            let c98: T = c82 - c97;
+            let c99: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.0465336487616969);
+            let c100: T = c98 - c99;
+            let c101: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.04893153333333333);
+            let c102: T = c100 - c101;
+            let c103: T = c81 - c83;
+            let c105: T = c103
+                * <T as ::mpc_runtime::Scalar>::constant(0.5879790922517267);
+            let c106: T = c74 + c105;
+            let c109: T = <T as ::mpc_runtime::Scalar>::constant(0.3620677473510833)
+                * c103;
+            let c110: T = c78 + c109;
+            let c113: T = <T as ::mpc_runtime::Scalar>::constant(0.12324583333333332)
+                * c103;
+            let c114: T = c28 + c113;
+            let c116: T = self.obs[3usize][0usize];
+            let c117: T = self.obs[3usize][1usize];
+            let c118: T = reference.track[3usize][0usize];
+            let c134: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.0406938431542533);
+            let c135: T = c117 - c134;
+            let c136: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.04377401419856881);
+            let c137: T = c135 - c136;
+            let c138: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.0465336487616969);
+            let c139: T = c137 - c138;
+            let c140: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.04893153333333333);
+            let c141: T = c139 - c140;
+            let c142: T = c116 - c118;
+            let c144: T = c142
+                * <T as ::mpc_runtime::Scalar>::constant(0.7992734168125487);
+            let c145: T = c106 + c144;
+            let c148: T = <T as ::mpc_runtime::Scalar>::constant(0.5879790922517267)
+                * c142;
+            let c149: T = c110 + c148;
+            let c152: T = <T as ::mpc_runtime::Scalar>::constant(0.3620677473510833)
+                * c142;
+            let c153: T = c114 + c152;
+            let c156: T = <T as ::mpc_runtime::Scalar>::constant(0.12324583333333332)
+                * c142;
+            let c157: T = c31 + c156;
+            let c160: T = self.obs[4usize][0usize];
+            let c161: T = self.obs[4usize][1usize];
+            let c162: T = reference.track[4usize][0usize];
+            let c180: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.03733587262211058);
+            let c181: T = c161 - c180;
+            let c182: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.0406938431542533);
+            let c183: T = c181 - c182;
+            let c184: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.04377401419856881);
+            let c185: T = c183 - c184;
+            let c186: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.09546518209503023);
+            let c187: T = c185 - c186;
+            let c188: T = c160 - c162;
+            let c190: T = c188
+                * <T as ::mpc_runtime::Scalar>::constant(0.9944543463562775);
+            let c191: T = c145 + c190;
+            let c194: T = <T as ::mpc_runtime::Scalar>::constant(0.7992734168125487)
+                * c188;
+            let c195: T = c149 + c194;
+            let c198: T = <T as ::mpc_runtime::Scalar>::constant(0.5879790922517267)
+                * c188;
+            let c199: T = c153 + c198;
+            let c203: T = c188
+                * <T as ::mpc_runtime::Scalar>::constant(0.4853135806844166);
+            let c204: T = c157 + c203;
+            let c213: T = self.obs[5usize][0usize];
+            let c214: T = self.obs[5usize][1usize];
+            let c215: T = reference.track[5usize][0usize];
+            let c239: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.03374388475625028);
+            let c240: T = c214 - c239;
+            let c241: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.03733587262211058);
+            let c242: T = c240 - c241;
+            let c243: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.0406938431542533);
+            let c244: T = c242 - c243;
+            let c245: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.13923919629359904);
+            let c246: T = c244 - c245;
+            let c247: T = c213 - c215;
+            let c249: T = c247
+                * <T as ::mpc_runtime::Scalar>::constant(1.172242001744921);
+            let c250: T = c191 + c249;
+            let c253: T = <T as ::mpc_runtime::Scalar>::constant(0.9944543463562775)
+                * c247;
+            let c254: T = c195 + c253;
+            let c257: T = <T as ::mpc_runtime::Scalar>::constant(0.7992734168125487)
+                * c247;
+            let c258: T = c199 + c257;
+            let c262: T = c247
+                * <T as ::mpc_runtime::Scalar>::constant(1.0732926729361434);
+            let c263: T = c204 + c262;
+            let c272: T = self.obs[6usize][0usize];
+            let c273: T = self.obs[6usize][1usize];
+            let c274: T = reference.track[6usize][0usize];
+            let c298: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.029962237067660862);
+            let c299: T = c273 - c298;
+            let c300: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.03374388475625028);
+            let c301: T = c299 - c300;
+            let c302: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.03733587262211058);
+            let c303: T = c301 - c302;
+            let c304: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.17993303944785233);
+            let c305: T = c303 - c304;
+            let c306: T = c272 - c274;
+            let c308: T = c306
+                * <T as ::mpc_runtime::Scalar>::constant(1.3315770462246475);
+            let c309: T = c250 + c308;
+            let c312: T = <T as ::mpc_runtime::Scalar>::constant(1.172242001744921)
+                * c306;
+            let c313: T = c254 + c312;
+            let c316: T = <T as ::mpc_runtime::Scalar>::constant(0.9944543463562775)
+                * c306;
+            let c317: T = c258 + c316;
+            let c321: T = c306
+                * <T as ::mpc_runtime::Scalar>::constant(1.872566089748692);
+            let c322: T = c263 + c321;
+            let c331: T = self.obs[7usize][0usize];
+            let c332: T = self.obs[7usize][1usize];
+            let c333: T = reference.track[7usize][0usize];
+            let c357: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.026035405406239772);
+            let c358: T = c332 - c357;
+            let c359: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.029962237067660862);
+            let c360: T = c358 - c359;
+            let c361: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.03374388475625028);
+            let c362: T = c360 - c361;
+            let c363: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.2172689120699629);
+            let c364: T = c362 - c363;
+            let c365: T = c331 - c333;
+            let c367: T = c365
+                * <T as ::mpc_runtime::Scalar>::constant(1.471622413498016);
+            let c368: T = c309 + c367;
+            let c371: T = <T as ::mpc_runtime::Scalar>::constant(1.3315770462246475)
+                * c365;
+            let c372: T = c313 + c371;
+            let c375: T = <T as ::mpc_runtime::Scalar>::constant(1.172242001744921)
+                * c365;
+            let c376: T = c317 + c375;
+            let c380: T = c365
+                * <T as ::mpc_runtime::Scalar>::constant(2.8670204361049696);
+            let c381: T = c322 + c380;
+            let c390: T = self.obs[8usize][0usize];
+            let c391: T = self.obs[8usize][1usize];
+            let c392: T = reference.track[8usize][0usize];
+            let c416: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.022007543703629086);
+            let c417: T = c391 - c416;
+            let c418: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.026035405406239772);
+            let c419: T = c417 - c418;
+            let c420: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.029962237067660862);
+            let c421: T = c419 - c420;
+            let c422: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.2510127968262132);
+            let c423: T = c421 - c422;
+            let c424: T = c390 - c392;
+            let c426: T = c424 * <T as ::mpc_runtime::Scalar>::constant(1.5917627910181);
+            let c427: T = c368 + c426;
+            let c430: T = <T as ::mpc_runtime::Scalar>::constant(1.471622413498016)
+                * c424;
+            let c431: T = c372 + c430;
+            let c434: T = <T as ::mpc_runtime::Scalar>::constant(1.3315770462246475)
+                * c424;
+            let c435: T = c376 + c434;
+            let c439: T = c424
+                * <T as ::mpc_runtime::Scalar>::constant(4.0392624378498905);
+            let c440: T = c381 + c439;
+            let c449: T = self.obs[9usize][0usize];
+            let c450: T = self.obs[9usize][1usize];
+            let c451: T = reference.track[9usize][0usize];
+            let c475: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.01792206413174054);
+            let c476: T = c450 - c475;
+            let c477: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.022007543703629086);
+            let c478: T = c476 - c477;
+            let c479: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.026035405406239772);
+            let c480: T = c478 - c479;
+            let c481: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.28097503389387407);
+            let c482: T = c480 - c481;
+            let c483: T = c449 - c451;
+            let c485: T = c483
+                * <T as ::mpc_runtime::Scalar>::constant(1.6916019515840712);
+            let c486: T = c427 + c485;
+            let c489: T = <T as ::mpc_runtime::Scalar>::constant(1.5917627910181) * c483;
+            let c490: T = c431 + c489;
+            let c493: T = <T as ::mpc_runtime::Scalar>::constant(1.471622413498016)
+                * c483;
+            let c494: T = c435 + c493;
+            let c498: T = c483
+                * <T as ::mpc_runtime::Scalar>::constant(5.370839484074538);
+            let c499: T = c440 + c498;
+            let c508: T = self.obs[10usize][0usize];
+            let c509: T = self.obs[10usize][1usize];
+            let c510: T = reference.track[10usize][0usize];
+            let c534: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.013821240988583519);
+            let c535: T = c509 - c534;
+            let c536: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.01792206413174054);
+            let c537: T = c535 - c536;
+            let c538: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.022007543703629086);
+            let c539: T = c537 - c538;
+            let c540: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.30701043930011385);
+            let c541: T = c539 - c540;
+            let c542: T = c508 - c510;
+            let c544: T = c542
+                * <T as ::mpc_runtime::Scalar>::constant(1.7709580437428603);
+            let c545: T = c486 + c544;
+            let c548: T = <T as ::mpc_runtime::Scalar>::constant(1.6916019515840712)
+                * c542;
+            let c549: T = c490 + c548;
+            let c552: T = <T as ::mpc_runtime::Scalar>::constant(1.5917627910181) * c542;
+            let c553: T = c494 + c552;
+            let c557: T = c542
+                * <T as ::mpc_runtime::Scalar>::constant(6.842461897572555);
+            let c558: T = c499 + c557;
+            let c567: T = self.obs[11usize][0usize];
+            let c568: T = self.obs[11usize][1usize];
+            let c569: T = reference.track[11usize][0usize];
+            let c593: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.0097458412607637);
+            let c594: T = c568 - c593;
+            let c595: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.013821240988583519);
+            let c596: T = c594 - c595;
+            let c597: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.01792206413174054);
+            let c598: T = c596 - c597;
+            let c599: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.3290179830037429);
+            let c600: T = c598 - c599;
+            let c601: T = c567 - c569;
+            let c603: T = c601
+                * <T as ::mpc_runtime::Scalar>::constant(1.8298569671609726);
+            let c604: T = c545 + c603;
+            let c607: T = <T as ::mpc_runtime::Scalar>::constant(1.7709580437428603)
+                * c601;
+            let c608: T = c549 + c607;
+            let c611: T = <T as ::mpc_runtime::Scalar>::constant(1.6916019515840712)
+                * c601;
+            let c612: T = c553 + c611;
+            let c616: T = c601
+                * <T as ::mpc_runtime::Scalar>::constant(8.434224688590655);
+            let c617: T = c558 + c616;
+            let c626: T = self.obs[12usize][0usize];
+            let c627: T = self.obs[12usize][1usize];
+            let c628: T = reference.track[12usize][0usize];
+            let c652: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.005734784435090292);
+            let c653: T = c627 - c652;
+            let c654: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.0097458412607637);
+            let c655: T = c653 - c654;
+            let c656: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.013821240988583519);
+            let c657: T = c655 - c656;
+            let c658: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.34694004713548343);
+            let c659: T = c657 - c658;
+            let c660: T = c626 - c628;
+            let c662: T = c660
+                * <T as ::mpc_runtime::Scalar>::constant(1.8685239729402738);
+            let c663: T = c604 + c662;
+            let c666: T = <T as ::mpc_runtime::Scalar>::constant(1.8298569671609726)
+                * c660;
+            let c667: T = c608 + c666;
+            let c670: T = <T as ::mpc_runtime::Scalar>::constant(1.7709580437428603)
+                * c660;
+            let c671: T = c612 + c670;
+            let c675: T = c660
+                * <T as ::mpc_runtime::Scalar>::constant(10.125826640174726);
+            let c676: T = c617 + c675;
+            let c685: T = self.obs[13usize][0usize];
+            let c686: T = self.obs[13usize][1usize];
+            let c687: T = reference.track[13usize][0usize];
+            let c711: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(0.0018248337443842436);
+            let c712: T = c686 - c711;
+            let c713: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.005734784435090292);
+            let c714: T = c712 - c713;
+            let c715: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.0097458412607637);
+            let c716: T = c714 - c715;
+            let c717: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.36076128812406694);
+            let c718: T = c716 - c717;
+            let c719: T = c685 - c687;
+            let c721: T = c719
+                * <T as ::mpc_runtime::Scalar>::constant(1.8873736407488506);
+            let c722: T = c663 + c721;
+            let c725: T = <T as ::mpc_runtime::Scalar>::constant(1.8685239729402738)
+                * c719;
+            let c726: T = c667 + c725;
+            let c729: T = <T as ::mpc_runtime::Scalar>::constant(1.8298569671609726)
+                * c719;
+            let c730: T = c671 + c729;
+            let c734: T = c719
+                * <T as ::mpc_runtime::Scalar>::constant(11.896784683917588);
+            let c735: T = c676 + c734;
+            let c744: T = self.obs[14usize][0usize];
+            let c745: T = self.obs[14usize][1usize];
+            let c746: T = reference.track[14usize][0usize];
+            let c770: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(-0.0019496793609797994);
+            let c771: T = c745 - c770;
+            let c772: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(0.0018248337443842436);
+            let c773: T = c771 - c772;
+            let c774: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.005734784435090292);
+            let c775: T = c773 - c774;
+            let c776: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.3705071293848306);
+            let c777: T = c775 - c776;
+            let c778: T = c744 - c746;
+            let c780: T = c778
+                * <T as ::mpc_runtime::Scalar>::constant(1.886998394581345);
+            let c781: T = c722 + c780;
+            let c784: T = <T as ::mpc_runtime::Scalar>::constant(1.8873736407488506)
+                * c778;
+            let c785: T = c726 + c784;
+            let c788: T = <T as ::mpc_runtime::Scalar>::constant(1.8685239729402738)
+                * c778;
+            let c789: T = c730 + c788;
+            let c793: T = c778
+                * <T as ::mpc_runtime::Scalar>::constant(13.726641651078559);
+            let c794: T = c735 + c793;
+            let c803: T = self.obs[15usize][0usize];
+            let c804: T = self.obs[15usize][1usize];
+            let c805: T = reference.track[15usize][0usize];
+            let c829: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(-0.005557096119939996);
+            let c830: T = c804 - c829;
+            let c831: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(-0.0019496793609797994);
+            let c832: T = c830 - c831;
+            let c833: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(0.0018248337443842436);
+            let c834: T = c832 - c833;
+            let c835: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.3762419138199209);
+            let c836: T = c834 - c835;
+            let c837: T = c803 - c805;
+            let c839: T = c837
+                * <T as ::mpc_runtime::Scalar>::constant(1.8681557269316824);
+            let c840: T = c781 + c839;
+            let c843: T = <T as ::mpc_runtime::Scalar>::constant(1.886998394581345)
+                * c837;
+            let c844: T = c785 + c843;
+            let c847: T = <T as ::mpc_runtime::Scalar>::constant(1.8873736407488506)
+                * c837;
+            let c848: T = c789 + c847;
+            let c852: T = c837
+                * <T as ::mpc_runtime::Scalar>::constant(15.595165624018831);
+            let c853: T = c794 + c852;
+            let c862: T = self.obs[16usize][0usize];
+            let c863: T = self.obs[16usize][1usize];
+            let c864: T = reference.track[16usize][0usize];
+            let c888: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(-0.008968635743996482);
+            let c889: T = c863 - c888;
+            let c890: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(-0.005557096119939996);
+            let c891: T = c889 - c890;
+            let c892: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(-0.0019496793609797994);
+            let c893: T = c891 - c892;
+            let c894: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.37806674756430514);
+            let c895: T = c893 - c894;
+            let c896: T = c862 - c864;
+            let c898: T = c896
+                * <T as ::mpc_runtime::Scalar>::constant(1.8317543071542586);
+            let c899: T = c840 + c898;
+            let c902: T = <T as ::mpc_runtime::Scalar>::constant(1.8681557269316824)
+                * c896;
+            let c903: T = c844 + c902;
+            let c906: T = <T as ::mpc_runtime::Scalar>::constant(1.886998394581345)
+                * c896;
+            let c907: T = c848 + c906;
+            let c911: T = c896
+                * <T as ::mpc_runtime::Scalar>::constant(17.48253926476768);
+            let c912: T = c853 + c911;
+            let c921: T = self.obs[17usize][0usize];
+            let c922: T = self.obs[17usize][1usize];
+            let c923: T = reference.track[17usize][0usize];
+            let c947: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(-0.012158564463021514);
+            let c948: T = c922 - c947;
+            let c949: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(-0.008968635743996482);
+            let c950: T = c948 - c949;
+            let c951: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(-0.005557096119939996);
+            let c952: T = c950 - c951;
+            let c953: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.37611706820332536);
+            let c954: T = c952 - c953;
+            let c955: T = c921 - c923;
+            let c957: T = c955
+                * <T as ::mpc_runtime::Scalar>::constant(1.7788391538261838);
+            let c958: T = c899 + c957;
+            let c961: T = <T as ::mpc_runtime::Scalar>::constant(1.8317543071542586)
+                * c955;
+            let c962: T = c903 + c961;
+            let c965: T = <T as ::mpc_runtime::Scalar>::constant(1.8681557269316824)
+                * c955;
+            let c966: T = c907 + c965;
+            let c970: T = c955
+                * <T as ::mpc_runtime::Scalar>::constant(19.369537659349024);
+            let c971: T = c912 + c970;
+            let c980: T = self.obs[18usize][0usize];
+            let c981: T = self.obs[18usize][1usize];
+            let c982: T = reference.track[18usize][0usize];
+            let c1006: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(-0.015104328098803348);
+            let c1007: T = c981 - c1006;
+            let c1008: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(-0.012158564463021514);
+            let c1009: T = c1007 - c1008;
+            let c1010: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(-0.008968635743996482);
+            let c1011: T = c1009 - c1010;
+            let c1012: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.37055997208338537);
+            let c1013: T = c1011 - c1012;
+            let c1014: T = c980 - c982;
+            let c1016: T = c1014
+                * <T as ::mpc_runtime::Scalar>::constant(1.710576053040231);
+            let c1017: T = c958 + c1016;
+            let c1020: T = <T as ::mpc_runtime::Scalar>::constant(1.7788391538261838)
+                * c1014;
+            let c1021: T = c962 + c1020;
+            let c1024: T = <T as ::mpc_runtime::Scalar>::constant(1.8317543071542586)
+                * c1014;
+            let c1025: T = c966 + c1024;
+            let c1029: T = c1014
+                * <T as ::mpc_runtime::Scalar>::constant(21.237693386280707);
+            let c1030: T = c971 + c1029;
+            let c1039: T = self.obs[19usize][0usize];
+            let c1040: T = self.obs[19usize][1usize];
+            let c1041: T = reference.track[19usize][0usize];
+            let c1065: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(-0.0177866482979305);
+            let c1066: T = c1040 - c1065;
+            let c1067: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(-0.015104328098803348);
+            let c1068: T = c1066 - c1067;
+            let c1069: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(-0.012158564463021514);
+            let c1070: T = c1068 - c1069;
+            let c1071: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.3615913363393889);
+            let c1072: T = c1070 - c1071;
+            let c1073: T = c1039 - c1041;
+            let c1075: T = c1073
+                * <T as ::mpc_runtime::Scalar>::constant(1.6282354048103318);
+            let c1076: T = c1017 + c1075;
+            let c1079: T = <T as ::mpc_runtime::Scalar>::constant(1.710576053040231)
+                * c1073;
+            let c1080: T = c1021 + c1079;
+            let c1083: T = <T as ::mpc_runtime::Scalar>::constant(1.7788391538261838)
+                * c1073;
+            let c1084: T = c1025 + c1083;
+            let c1088: T = c1073
+                * <T as ::mpc_runtime::Scalar>::constant(23.069447693434967);
+            let c1089: T = c1030 + c1088;
+            let c1098: T = self.obs[20usize][0usize];
+            let c1099: T = self.obs[20usize][1usize];
+            let c1100: T = reference.track[20usize][0usize];
+            let c1124: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(-0.020189582906399925);
+            let c1125: T = c1099 - c1124;
+            let c1126: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(-0.0177866482979305);
+            let c1127: T = c1125 - c1126;
+            let c1128: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(-0.015104328098803348);
+            let c1129: T = c1127 - c1128;
+            let c1130: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.3494327718763674);
+            let c1131: T = c1129 - c1130;
+            let c1132: T = c1098 - c1100;
+            let c1134: T = c1132
+                * <T as ::mpc_runtime::Scalar>::constant(1.5331756782293382);
+            let c1135: T = c1076 + c1134;
+            let c1138: T = <T as ::mpc_runtime::Scalar>::constant(1.6282354048103318)
+                * c1132;
+            let c1139: T = c1080 + c1138;
+            let c1142: T = <T as ::mpc_runtime::Scalar>::constant(1.710576053040231)
+                * c1132;
+            let c1143: T = c1084 + c1142;
+            let c1147: T = c1132
+                * <T as ::mpc_runtime::Scalar>::constant(24.848286847261146);
+            let c1148: T = c1089 + c1147;
+            let c1157: T = self.obs[21usize][0usize];
+            let c1158: T = self.obs[21usize][1usize];
+            let c1159: T = reference.track[21usize][0usize];
+            let c1183: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(-0.022300551300630765);
+            let c1184: T = c1158 - c1183;
+            let c1185: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(-0.020189582906399925);
+            let c1186: T = c1184 - c1185;
+            let c1187: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(-0.0177866482979305);
+            let c1188: T = c1186 - c1187;
+            let c1189: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.33432844377756404);
+            let c1190: T = c1188 - c1189;
+            let c1191: T = c1157 - c1159;
+            let c1193: T = c1191
+                * <T as ::mpc_runtime::Scalar>::constant(1.426826652767887);
+            let c1194: T = c1135 + c1193;
+            let c1197: T = <T as ::mpc_runtime::Scalar>::constant(1.5331756782293382)
+                * c1191;
+            let c1198: T = c1139 + c1197;
+            let c1201: T = <T as ::mpc_runtime::Scalar>::constant(1.6282354048103318)
+                * c1191;
+            let c1202: T = c1143 + c1201;
+            let c1206: T = c1191
+                * <T as ::mpc_runtime::Scalar>::constant(26.558862900301385);
+            let c1207: T = c1148 + c1206;
+            let c1216: T = self.obs[22usize][0usize];
+            let c1217: T = self.obs[22usize][1usize];
+            let c1218: T = reference.track[22usize][0usize];
+            let c1242: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(-0.0241103258008544);
+            let c1243: T = c1217 - c1242;
+            let c1244: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(-0.022300551300630765);
+            let c1245: T = c1243 - c1244;
+            let c1246: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(-0.020189582906399925);
+            let c1247: T = c1245 - c1246;
+            let c1248: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.3165417954796335);
+            let c1249: T = c1247 - c1248;
+            let c1250: T = c1216 - c1218;
+            let c1252: T = c1250
+                * <T as ::mpc_runtime::Scalar>::constant(1.310672618242331);
+            let c1253: T = c1194 + c1252;
+            let c1256: T = <T as ::mpc_runtime::Scalar>::constant(1.426826652767887)
+                * c1250;
+            let c1257: T = c1198 + c1256;
+            let c1260: T = <T as ::mpc_runtime::Scalar>::constant(1.5331756782293382)
+                * c1250;
+            let c1261: T = c1202 + c1260;
+            let c1265: T = c1250
+                * <T as ::mpc_runtime::Scalar>::constant(28.187098305111718);
+            let c1266: T = c1207 + c1265;
+            let c1275: T = self.obs[23usize][0usize];
+            let c1276: T = self.obs[23usize][1usize];
+            let c1277: T = reference.track[23usize][0usize];
+            let c1301: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(-0.02561299058090667);
+            let c1302: T = c1276 - c1301;
+            let c1303: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(-0.0241103258008544);
+            let c1304: T = c1302 - c1303;
+            let c1305: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(-0.022300551300630765);
+            let c1306: T = c1304 - c1305;
+            let c1307: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.2963522125732336);
+            let c1308: T = c1306 - c1307;
+            let c1309: T = c1275 - c1277;
+            let c1311: T = c1309
+                * <T as ::mpc_runtime::Scalar>::constant(1.1862356996196293);
+            let c1312: T = c1253 + c1311;
+            let c1315: T = <T as ::mpc_runtime::Scalar>::constant(1.310672618242331)
+                * c1309;
+            let c1316: T = c1257 + c1315;
+            let c1319: T = <T as ::mpc_runtime::Scalar>::constant(1.426826652767887)
+                * c1309;
+            let c1320: T = c1261 + c1319;
+            let c1324: T = c1309
+                * <T as ::mpc_runtime::Scalar>::constant(29.720273983341055);
+            let c1325: T = c1266 + c1324;
+            let c1334: T = self.obs[24usize][0usize];
+            let c1335: T = self.obs[24usize][1usize];
+            let c1336: T = reference.track[24usize][0usize];
+            let c1360: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(-0.026805869751358888);
+            let c1361: T = c1335 - c1360;
+            let c1362: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(-0.02561299058090667);
+            let c1363: T = c1361 - c1362;
+            let c1364: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(-0.0241103258008544);
+            let c1365: T = c1363 - c1364;
+            let c1366: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.27405166127260283);
+            let c1367: T = c1365 - c1366;
+            let c1368: T = c1334 - c1336;
+            let c1370: T = c1368
+                * <T as ::mpc_runtime::Scalar>::constant(1.0550594650888556);
+            let c1371: T = c1312 + c1370;
+            let c1374: T = <T as ::mpc_runtime::Scalar>::constant(1.1862356996196293)
+                * c1368;
+            let c1375: T = c1316 + c1374;
+            let c1378: T = <T as ::mpc_runtime::Scalar>::constant(1.310672618242331)
+                * c1368;
+            let c1379: T = c1320 + c1378;
+            let c1383: T = c1368
+                * <T as ::mpc_runtime::Scalar>::constant(31.14710063610894);
+            let c1384: T = c1325 + c1383;
+            let c1393: T = self.obs[25usize][0usize];
+            let c1394: T = self.obs[25usize][1usize];
+            let c1395: T = reference.track[25usize][0usize];
+            let c1419: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(-0.02768942652910133);
+            let c1420: T = c1394 - c1419;
+            let c1421: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(-0.026805869751358888);
+            let c1422: T = c1420 - c1421;
+            let c1423: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(-0.02561299058090667);
+            let c1424: T = c1422 - c1423;
+            let c1425: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.2499413354717484);
+            let c1426: T = c1424 - c1425;
+            let c1427: T = c1393 - c1395;
+            let c1429: T = c1427
+                * <T as ::mpc_runtime::Scalar>::constant(0.9186929668424508);
+            let c1430: T = c1371 + c1429;
+            let c1433: T = <T as ::mpc_runtime::Scalar>::constant(1.0550594650888556)
+                * c1427;
+            let c1434: T = c1375 + c1433;
+            let c1437: T = <T as ::mpc_runtime::Scalar>::constant(1.1862356996196293)
+                * c1427;
+            let c1438: T = c1379 + c1437;
+            let c1442: T = c1427
+                * <T as ::mpc_runtime::Scalar>::constant(32.45777325435128);
+            let c1443: T = c1384 + c1442;
+            let c1452: T = self.obs[26usize][0usize];
+            let c1453: T = self.obs[26usize][1usize];
+            let c1454: T = reference.track[26usize][0usize];
+            let c1478: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(-0.028267135614671608);
+            let c1479: T = c1453 - c1478;
+            let c1480: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(-0.02768942652910133);
+            let c1481: T = c1479 - c1480;
+            let c1482: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(-0.026805869751358888);
+            let c1483: T = c1481 - c1482;
+            let c1484: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.22432834489084172);
+            let c1485: T = c1483 - c1484;
+            let c1486: T = c1452 - c1454;
+            let c1488: T = c1486
+                * <T as ::mpc_runtime::Scalar>::constant(0.7786753539124516);
+            let c1489: T = c1430 + c1488;
+            let c1492: T = <T as ::mpc_runtime::Scalar>::constant(0.9186929668424508)
+                * c1486;
+            let c1493: T = c1434 + c1492;
+            let c1496: T = <T as ::mpc_runtime::Scalar>::constant(1.0550594650888556)
+                * c1486;
+            let c1497: T = c1438 + c1496;
+            let c1501: T = c1486
+                * <T as ::mpc_runtime::Scalar>::constant(33.64400895397091);
+            let c1502: T = c1443 + c1501;
+            let c1511: T = self.obs[27usize][0usize];
+            let c1512: T = self.obs[27usize][1usize];
+            let c1513: T = reference.track[27usize][0usize];
+            let c1537: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(-0.028545331077859313);
+            let c1538: T = c1512 - c1537;
+            let c1539: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(-0.028267135614671608);
+            let c1540: T = c1538 - c1539;
+            let c1541: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(-0.02768942652910133);
+            let c1542: T = c1540 - c1541;
+            let c1543: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.19752247513948284);
+            let c1544: T = c1542 - c1543;
+            let c1545: T = c1511 - c1513;
+            let c1547: T = c1545
+                * <T as ::mpc_runtime::Scalar>::constant(0.6365211853401731);
+            let c1548: T = c1489 + c1547;
+            let c1551: T = <T as ::mpc_runtime::Scalar>::constant(0.7786753539124516)
+                * c1545;
+            let c1552: T = c1493 + c1551;
+            let c1555: T = <T as ::mpc_runtime::Scalar>::constant(0.9186929668424508)
+                * c1545;
+            let c1556: T = c1497 + c1555;
+            let c1560: T = c1545
+                * <T as ::mpc_runtime::Scalar>::constant(34.69906841905976);
+            let c1561: T = c1502 + c1560;
+            let c1570: T = self.obs[28usize][0usize];
+            let c1571: T = self.obs[28usize][1usize];
+            let c1572: T = reference.track[28usize][0usize];
+            let c1596: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(-0.02853303220179662);
+            let c1597: T = c1571 - c1596;
+            let c1598: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(-0.028545331077859313);
+            let c1599: T = c1597 - c1598;
+            let c1600: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(-0.028267135614671608);
+            let c1601: T = c1599 - c1600;
+            let c1602: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.1698330486103815);
+            let c1603: T = c1601 - c1602;
+            let c1604: T = c1570 - c1572;
+            let c1606: T = c1604
+                * <T as ::mpc_runtime::Scalar>::constant(0.49370656006857944);
+            let c1607: T = c1548 + c1606;
+            let c1610: T = <T as ::mpc_runtime::Scalar>::constant(0.6365211853401731)
+                * c1604;
+            let c1611: T = c1552 + c1610;
+            let c1614: T = <T as ::mpc_runtime::Scalar>::constant(0.7786753539124516)
+                * c1604;
+            let c1615: T = c1556 + c1614;
+            let c1619: T = c1604
+                * <T as ::mpc_runtime::Scalar>::constant(35.61776138590221);
+            let c1620: T = c1561 + c1619;
+            let c1629: T = self.obs[29usize][0usize];
+            let c1630: T = self.obs[29usize][1usize];
+            let c1631: T = reference.track[29usize][0usize];
+            let c1632: T = reference.track[29usize][1usize];
+            let c1655: T = c0
+                * <T as ::mpc_runtime::Scalar>::constant(-0.028241749855555744);
+            let c1656: T = c1630 - c1655;
+            let c1657: T = c1
+                * <T as ::mpc_runtime::Scalar>::constant(-0.02853303220179662);
+            let c1658: T = c1656 - c1657;
+            let c1659: T = c2
+                * <T as ::mpc_runtime::Scalar>::constant(-0.028545331077859313);
+            let c1660: T = c1658 - c1659;
+            let c1661: T = c3
+                * <T as ::mpc_runtime::Scalar>::constant(0.1415659129957099);
+            let c1662: T = c1660 - c1661;
+            let c1663: T = c1629 - c1631;
+            let c1665: T = c1663
+                * <T as ::mpc_runtime::Scalar>::constant(0.3516561673835395);
+            let c1666: T = c1607 + c1665;
+            let c1669: T = <T as ::mpc_runtime::Scalar>::constant(0.49370656006857944)
+                * c1663;
+            let c1670: T = c1611 + c1669;
+            let c1673: T = <T as ::mpc_runtime::Scalar>::constant(0.6365211853401731)
+                * c1663;
+            let c1674: T = c1615 + c1673;
+            let c1678: T = c1663
+                * <T as ::mpc_runtime::Scalar>::constant(36.39643673981466);
+            let c1679: T = c1620 + c1678;
+            let c1690: T = c1663
+                * <T as ::mpc_runtime::Scalar>::constant(0.703312334767079);
+            let c1691: T = c1666 + c1690;
+            let c1695: T = c1663
+                * <T as ::mpc_runtime::Scalar>::constant(0.9874131201371589);
+            let c1696: T = c1670 + c1695;
+            let c1702: T = c1663
+                * <T as ::mpc_runtime::Scalar>::constant(1.2730423706803462);
+            let c1703: T = c1674 + c1702;
+            let c1711: T = c1663
+                * <T as ::mpc_runtime::Scalar>::constant(72.79287347962932);
+            let c1712: T = c1679 + c1711;
+            let c1721: T = c1630 - c1632;
+            let c1724: T = c1721
+                * <T as ::mpc_runtime::Scalar>::constant(-0.5648349971111148);
+            let c1725: T = c1691 + c1724;
+            let c1729: T = c1721
+                * <T as ::mpc_runtime::Scalar>::constant(-0.5706606440359324);
+            let c1730: T = c1696 + c1729;
+            let c1736: T = c1721
+                * <T as ::mpc_runtime::Scalar>::constant(-0.5709066215571863);
+            let c1737: T = c1703 + c1736;
+            let c1745: T = c1721
+                * <T as ::mpc_runtime::Scalar>::constant(2.8313182599141977);
+            let c1746: T = c1712 + c1745;
+            qp.g[0usize] = c1725;
+            qp.g[1usize] = c1730;
+            qp.g[2usize] = c1737;
+            qp.g[3usize] = c1746;
+            self.offset[0usize + 0usize] = c45;
+            self.offset[30usize + 0usize] = c45;
+            self.offset[0usize + 1usize] = c70;
+            self.offset[30usize + 1usize] = c70;
+            self.offset[0usize + 2usize] = c102;
+            self.offset[30usize + 2usize] = c102;
+            self.offset[0usize + 3usize] = c141;
+            self.offset[30usize + 3usize] = c141;
+            self.offset[0usize + 4usize] = c187;
+            self.offset[30usize + 4usize] = c187;
+            self.offset[0usize + 5usize] = c246;
+            self.offset[30usize + 5usize] = c246;
+            self.offset[0usize + 6usize] = c305;
+            self.offset[30usize + 6usize] = c305;
+            self.offset[0usize + 7usize] = c364;
+            self.offset[30usize + 7usize] = c364;
+            self.offset[0usize + 8usize] = c423;
+            self.offset[30usize + 8usize] = c423;
+            self.offset[0usize + 9usize] = c482;
+            self.offset[30usize + 9usize] = c482;
+            self.offset[0usize + 10usize] = c541;
+            self.offset[30usize + 10usize] = c541;
+            self.offset[0usize + 11usize] = c600;
+            self.offset[30usize + 11usize] = c600;
+            self.offset[0usize + 12usize] = c659;
+            self.offset[30usize + 12usize] = c659;
+            self.offset[0usize + 13usize] = c718;
+            self.offset[30usize + 13usize] = c718;
+            self.offset[0usize + 14usize] = c777;
+            self.offset[30usize + 14usize] = c777;
+            self.offset[0usize + 15usize] = c836;
+            self.offset[30usize + 15usize] = c836;
+            self.offset[0usize + 16usize] = c895;
+            self.offset[30usize + 16usize] = c895;
+            self.offset[0usize + 17usize] = c954;
+            self.offset[30usize + 17usize] = c954;
+            self.offset[0usize + 18usize] = c1013;
+            self.offset[30usize + 18usize] = c1013;
+            self.offset[0usize + 19usize] = c1072;
+            self.offset[30usize + 19usize] = c1072;
+            self.offset[0usize + 20usize] = c1131;
+            self.offset[30usize + 20usize] = c1131;
+            self.offset[0usize + 21usize] = c1190;
+            self.offset[30usize + 21usize] = c1190;
+            self.offset[0usize + 22usize] = c1249;
+            self.offset[30usize + 22usize] = c1249;
+            self.offset[0usize + 23usize] = c1308;
+            self.offset[30usize + 23usize] = c1308;
+            self.offset[0usize + 24usize] = c1367;
+            self.offset[30usize + 24usize] = c1367;
+            self.offset[0usize + 25usize] = c1426;
+            self.offset[30usize + 25usize] = c1426;
+            self.offset[0usize + 26usize] = c1485;
+            self.offset[30usize + 26usize] = c1485;
+            self.offset[0usize + 27usize] = c1544;
+            self.offset[30usize + 27usize] = c1544;
+            self.offset[0usize + 28usize] = c1603;
+            self.offset[30usize + 28usize] = c1603;
+            self.offset[0usize + 29usize] = c1662;
+            self.offset[30usize + 29usize] = c1662;
+        }
+    }
+    fn bounds(
+        &self,
+        qp: &mut ::mpc_runtime::qp::QpProblem<T, 64usize, 60usize>,
+        reference: &MassSpringDamperReference<T>,
+        params: &MassSpringDamperParams<T>,
+    ) {
+        let p = params.scalars();
+        let uprev = reference.previous_input.to_array();
+        let lo: [T; 1usize] = [<T as ::mpc_runtime::Scalar>::constant(-3.0)];
+        let hi: [T; 1usize] = [<T as ::mpc_runtime::Scalar>::constant(3.0)];
+        for j in 0..4usize {
+            for i in 0..1usize {
+                qp.lb[j * 1usize + i] = lo[i];
+                qp.ub[j * 1usize + i] = hi[i];
+            }
+        }
+        for k in 0..30usize {
+            let r = 0usize + k;
+            qp.lba[r] = <T as ::mpc_runtime::Scalar>::constant(-0.8) - self.offset[r];
+        }
+        for k in 0..30usize {
+            let r = 30usize + k;
+            qp.uba[r] = <T as ::mpc_runtime::Scalar>::constant(0.8) - self.offset[r];
+        }
+    }
+    fn increment_limits(params: &MassSpringDamperParams<T>) -> [(T, T); 1usize] {
+        let p = params.scalars();
+        let (lo, hi): ([T; 1usize], [T; 1usize]) = (
+            [-<T as ::mpc_runtime::Real>::INFINITY],
+            [<T as ::mpc_runtime::Real>::INFINITY],
+        );
+        ::core::array::from_fn(|i| (lo[i], hi[i]))
+    }
+    fn value_and_gradient(
+        &mut self,
+        moves: &[[T; 1usize]; 4usize],
+        state: &MassSpringDamperState<T>,
+        reference: &MassSpringDamperReference<T>,
+        params: &MassSpringDamperParams<T>,
+    ) -> Result<(T, [[T; 1usize]; 4usize]), ::mpc_runtime::mpc::SolveError> {
+        let finite = |v: &[T]| {
+            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+        };
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut finite_model = true;
+        self.xbar[0] = state.to_array();
+        for k in 0..30usize {
+            let (next, jac) = MassSpringDamper::linearize(
+                &self.xbar[k],
+                &moves[k.min(3usize)],
+                &p,
+            );
+            self.jac[k] = jac;
+            let (obs, obs_jac) = MassSpringDamper::observe(&next, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(50.0) * e * e;
+            let v = <T as ::mpc_runtime::Scalar>::constant(-0.8) - obs[1usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(200.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(2.0) * v * v;
+            }
+            let v = obs[1usize] - <T as ::mpc_runtime::Scalar>::constant(0.8);
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(200.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(2.0) * v * v;
+            }
+            if k == 29usize {
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            }
+            finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                & finite(&obs_jac);
+            self.obs[k] = obs;
+            self.obs_jac[k] = obs_jac;
+            self.xbar[k + 1] = next;
+        }
+        if !finite_model {
+            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+        }
+        let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+        let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+        for k in (0..30usize).rev() {
+            let obs = &self.obs[k];
+            let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+            dy[0usize]
+                += <T as ::mpc_runtime::Scalar>::constant(100.0)
+                    * (obs[0usize] - reference.track[k][0usize]);
+            let v = <T as ::mpc_runtime::Scalar>::constant(-0.8) - obs[1usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                dy[1usize]
+                    += -<T as ::mpc_runtime::Real>::ONE
+                        * (<T as ::mpc_runtime::Scalar>::constant(200.0)
+                            + <T as ::mpc_runtime::Scalar>::constant(4.0) * v);
+            }
+            let v = obs[1usize] - <T as ::mpc_runtime::Scalar>::constant(0.8);
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                dy[1usize]
+                    += <T as ::mpc_runtime::Real>::ONE
+                        * (<T as ::mpc_runtime::Scalar>::constant(200.0)
+                            + <T as ::mpc_runtime::Scalar>::constant(4.0) * v);
+            }
+            if k == 29usize {
+                dy[0usize]
+                    += <T as ::mpc_runtime::Scalar>::constant(200.0)
+                        * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += <T as ::mpc_runtime::Scalar>::constant(20.0)
+                        * (obs[1usize] - reference.track[k][1usize]);
+            }
+            let c: [[T; 2usize]; 2usize] = [
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                ],
+            ];
+            for o in 0..2usize {
+                for i in 0..2usize {
+                    lambda[i] += dy[o] * c[o][i];
+                }
+            }
+            let b: [[T; 1usize]; 2usize] = [
+                [<T as ::mpc_runtime::Scalar>::constant(0.0012324583333333332)],
+                [<T as ::mpc_runtime::Scalar>::constant(0.04893153333333333)],
+            ];
+            let m = k.min(3usize);
+            for i in 0..1usize {
+                for r in 0..2usize {
+                    grad[m * 1usize + i] += b[r][i] * lambda[r];
+                }
+            }
+            let a: [[T; 2usize]; 2usize] = [
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(0.9950701666666667),
+                    <T as ::mpc_runtime::Scalar>::constant(0.04893153333333333),
+                ],
+                [
+                    <T as ::mpc_runtime::Scalar>::constant(-0.19572613333333333),
+                    <T as ::mpc_runtime::Scalar>::constant(0.9559249400000001),
+                ],
+            ];
+            lambda = ::core::array::from_fn(|i| {
+                let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                for r in 0..2usize {
+                    s += a[r][i] * lambda[r];
+                }
+                s
+            });
+        }
+        for j in 0..4usize {
+            let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            grad[j * 1usize + 0usize]
+                += <T as ::mpc_runtime::Scalar>::constant(0.02)
+                    * (moves[j][0usize] - uref[0usize])
+                    + <T as ::mpc_runtime::Scalar>::constant(0.1)
+                        * (moves[j][0usize] - previous);
+            if j > 0 {
+                grad[(j - 1) * 1usize + 0usize]
+                    -= <T as ::mpc_runtime::Scalar>::constant(0.1)
+                        * (moves[j][0usize] - previous);
+            }
+        }
+        for j in 0..4usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+        }
+        if !finite(&grad) {
+            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+        }
+        Ok((
+            cost,
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 1usize + i])),
+        ))
+    }
+    #[inline(always)]
+    fn predict(
+        moves: &[[T; 1usize]; 4usize],
+        state: &MassSpringDamperState<T>,
+        reference: &MassSpringDamperReference<T>,
+        params: &MassSpringDamperParams<T>,
+    ) -> (T, [[T; 2usize]; 30usize]) {
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut x = state.to_array();
+        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 30usize];
+        for k in 0..30usize {
+            x = MassSpringDamper::step(&x, &moves[k.min(3usize)], &p);
+            states[k] = x;
+            let obs = MassSpringDamper::observed(&x, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(50.0) * e * e;
+            let v = <T as ::mpc_runtime::Scalar>::constant(-0.8) - obs[1usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(200.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(2.0) * v * v;
+            }
+            let v = obs[1usize] - <T as ::mpc_runtime::Scalar>::constant(0.8);
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(200.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(2.0) * v * v;
+            }
+            if k == 29usize {
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            }
+        }
+        for j in 0..4usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+        }
+        (cost, states)
+    }
+    fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, 64usize>> {
+        Some(&self.factor)
+    }
+    fn states(&self) -> [[T; 2usize]; 30usize] {
+        ::core::array::from_fn(|k| self.xbar[k + 1])
     }
 }
 impl MassSpringDamper {
@@ -4604,825 +6654,34 @@ impl MassSpringDamper {
 }
 impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for MassSpringDamper<T> {
     fn default() -> Self {
-        let mut c = Self {
-            qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
-            solver: ::core::default::Default::default(),
-            factor: ::mpc_runtime::__private::factor_from_rows_of_l_inv(
-                MassSpringDamper::FACTOR
-                    .map(|row| row.map(<T as ::mpc_runtime::Real>::from_f64)),
+        Self {
+            solver: ::mpc_runtime::__private::Solver::new(
+                MassSpringDamperKernels::default(),
             ),
-            moves: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 4usize],
-            start: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 4usize],
-            ubar: [<T as ::mpc_runtime::Real>::ZERO; 4usize],
-            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 31usize],
-            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
-            obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 30usize],
-            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
-            offset: [<T as ::mpc_runtime::Real>::ZERO; 60usize],
-            z: [<T as ::mpc_runtime::Real>::ZERO; 64usize],
-            y_bounds: [<T as ::mpc_runtime::Real>::ZERO; 64usize],
-            y_rows: [<T as ::mpc_runtime::Real>::ZERO; 60usize],
-        };
-        c.init();
-        c
+        }
     }
 }
 impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
-    #[allow(clippy::all)]
-    fn init(&mut self) {
-        self.qp.h[0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.802037857634591,
-        );
-        self.qp.h[1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.48008281907086053,
-        );
-        self.qp.h[0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.48008281907086053,
-        );
-        self.qp.h[1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.8035336690164191,
-        );
-        self.qp.h[2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.5727509208788999,
-        );
-        self.qp.h[0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.5727509208788999,
-        );
-        self.qp.h[2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.48133270592142413,
-        );
-        self.qp.h[1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.48133270592142413,
-        );
-        self.qp.h[2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.8043385083748305,
-        );
-        self.qp.h[3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            5.955403928742563,
-        );
-        self.qp.h[0usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            5.955403928742563,
-        );
-        self.qp.h[3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            6.479903884705138,
-        );
-        self.qp.h[1usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            6.479903884705138,
-        );
-        self.qp.h[3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            6.859751704701009,
-        );
-        self.qp.h[2usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            6.859751704701009,
-        );
-        self.qp.h[3usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            151.7101884125776,
-        );
-        self.qp.a[0usize + 0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04893153333333333,
-        );
-        self.qp.a[0usize + 0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.a[0usize + 0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.a[0usize + 0usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.a[30usize + 0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04893153333333333,
-        );
-        self.qp.a[30usize + 0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0,
-        );
-        self.qp.a[30usize + 0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0,
-        );
-        self.qp.a[30usize + 0usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0,
-        );
-        self.qp.a[0usize + 1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0465336487616969,
-        );
-        self.qp.a[0usize + 1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04893153333333333,
-        );
-        self.qp.a[0usize + 1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.a[0usize + 1usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.a[30usize + 1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0465336487616969,
-        );
-        self.qp.a[30usize + 1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04893153333333333,
-        );
-        self.qp.a[30usize + 1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0,
-        );
-        self.qp.a[30usize + 1usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0,
-        );
-        self.qp.a[0usize + 2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04377401419856881,
-        );
-        self.qp.a[0usize + 2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0465336487616969,
-        );
-        self.qp.a[0usize + 2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04893153333333333,
-        );
-        self.qp.a[0usize + 2usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.a[30usize + 2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04377401419856881,
-        );
-        self.qp.a[30usize + 2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0465336487616969,
-        );
-        self.qp.a[30usize + 2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04893153333333333,
-        );
-        self.qp.a[30usize + 2usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0,
-        );
-        self.qp.a[0usize + 3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0406938431542533,
-        );
-        self.qp.a[0usize + 3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04377401419856881,
-        );
-        self.qp.a[0usize + 3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0465336487616969,
-        );
-        self.qp.a[0usize + 3usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04893153333333333,
-        );
-        self.qp.a[30usize + 3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0406938431542533,
-        );
-        self.qp.a[30usize + 3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04377401419856881,
-        );
-        self.qp.a[30usize + 3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0465336487616969,
-        );
-        self.qp.a[30usize + 3usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04893153333333333,
-        );
-        self.qp.a[0usize + 4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03733587262211058,
-        );
-        self.qp.a[0usize + 4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0406938431542533,
-        );
-        self.qp.a[0usize + 4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04377401419856881,
-        );
-        self.qp.a[0usize + 4usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.09546518209503023,
-        );
-        self.qp.a[30usize + 4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03733587262211058,
-        );
-        self.qp.a[30usize + 4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0406938431542533,
-        );
-        self.qp.a[30usize + 4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04377401419856881,
-        );
-        self.qp.a[30usize + 4usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.09546518209503023,
-        );
-        self.qp.a[0usize + 5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03374388475625028,
-        );
-        self.qp.a[0usize + 5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03733587262211058,
-        );
-        self.qp.a[0usize + 5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0406938431542533,
-        );
-        self.qp.a[0usize + 5usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.13923919629359904,
-        );
-        self.qp.a[30usize + 5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03374388475625028,
-        );
-        self.qp.a[30usize + 5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03733587262211058,
-        );
-        self.qp.a[30usize + 5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0406938431542533,
-        );
-        self.qp.a[30usize + 5usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.13923919629359904,
-        );
-        self.qp.a[0usize + 6usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.029962237067660862,
-        );
-        self.qp.a[0usize + 6usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03374388475625028,
-        );
-        self.qp.a[0usize + 6usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03733587262211058,
-        );
-        self.qp.a[0usize + 6usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.17993303944785233,
-        );
-        self.qp.a[30usize + 6usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.029962237067660862,
-        );
-        self.qp.a[30usize + 6usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03374388475625028,
-        );
-        self.qp.a[30usize + 6usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03733587262211058,
-        );
-        self.qp.a[30usize + 6usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.17993303944785233,
-        );
-        self.qp.a[0usize + 7usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.026035405406239772,
-        );
-        self.qp.a[0usize + 7usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.029962237067660862,
-        );
-        self.qp.a[0usize + 7usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03374388475625028,
-        );
-        self.qp.a[0usize + 7usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.2172689120699629,
-        );
-        self.qp.a[30usize + 7usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.026035405406239772,
-        );
-        self.qp.a[30usize + 7usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.029962237067660862,
-        );
-        self.qp.a[30usize + 7usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03374388475625028,
-        );
-        self.qp.a[30usize + 7usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.2172689120699629,
-        );
-        self.qp.a[0usize + 8usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.022007543703629086,
-        );
-        self.qp.a[0usize + 8usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.026035405406239772,
-        );
-        self.qp.a[0usize + 8usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.029962237067660862,
-        );
-        self.qp.a[0usize + 8usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.2510127968262132,
-        );
-        self.qp.a[30usize + 8usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.022007543703629086,
-        );
-        self.qp.a[30usize + 8usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.026035405406239772,
-        );
-        self.qp.a[30usize + 8usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.029962237067660862,
-        );
-        self.qp.a[30usize + 8usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.2510127968262132,
-        );
-        self.qp.a[0usize + 9usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.01792206413174054,
-        );
-        self.qp.a[0usize + 9usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.022007543703629086,
-        );
-        self.qp.a[0usize + 9usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.026035405406239772,
-        );
-        self.qp.a[0usize + 9usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.28097503389387407,
-        );
-        self.qp.a[30usize + 9usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.01792206413174054,
-        );
-        self.qp.a[30usize + 9usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.022007543703629086,
-        );
-        self.qp.a[30usize + 9usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.026035405406239772,
-        );
-        self.qp.a[30usize + 9usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.28097503389387407,
-        );
-        self.qp.a[0usize + 10usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.013821240988583519,
-        );
-        self.qp.a[0usize + 10usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.01792206413174054,
-        );
-        self.qp.a[0usize + 10usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.022007543703629086,
-        );
-        self.qp.a[0usize + 10usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.30701043930011385,
-        );
-        self.qp.a[30usize + 10usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.013821240988583519,
-        );
-        self.qp.a[30usize + 10usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.01792206413174054,
-        );
-        self.qp.a[30usize + 10usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.022007543703629086,
-        );
-        self.qp.a[30usize + 10usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.30701043930011385,
-        );
-        self.qp.a[0usize + 11usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0097458412607637,
-        );
-        self.qp.a[0usize + 11usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.013821240988583519,
-        );
-        self.qp.a[0usize + 11usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.01792206413174054,
-        );
-        self.qp.a[0usize + 11usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3290179830037429,
-        );
-        self.qp.a[30usize + 11usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0097458412607637,
-        );
-        self.qp.a[30usize + 11usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.013821240988583519,
-        );
-        self.qp.a[30usize + 11usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.01792206413174054,
-        );
-        self.qp.a[30usize + 11usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3290179830037429,
-        );
-        self.qp.a[0usize + 12usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.005734784435090292,
-        );
-        self.qp.a[0usize + 12usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0097458412607637,
-        );
-        self.qp.a[0usize + 12usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.013821240988583519,
-        );
-        self.qp.a[0usize + 12usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.34694004713548343,
-        );
-        self.qp.a[30usize + 12usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.005734784435090292,
-        );
-        self.qp.a[30usize + 12usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0097458412607637,
-        );
-        self.qp.a[30usize + 12usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.013821240988583519,
-        );
-        self.qp.a[30usize + 12usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.34694004713548343,
-        );
-        self.qp.a[0usize + 13usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0018248337443842436,
-        );
-        self.qp.a[0usize + 13usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.005734784435090292,
-        );
-        self.qp.a[0usize + 13usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0097458412607637,
-        );
-        self.qp.a[0usize + 13usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.36076128812406694,
-        );
-        self.qp.a[30usize + 13usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0018248337443842436,
-        );
-        self.qp.a[30usize + 13usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.005734784435090292,
-        );
-        self.qp.a[30usize + 13usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0097458412607637,
-        );
-        self.qp.a[30usize + 13usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.36076128812406694,
-        );
-        self.qp.a[0usize + 14usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0019496793609797994,
-        );
-        self.qp.a[0usize + 14usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0018248337443842436,
-        );
-        self.qp.a[0usize + 14usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.005734784435090292,
-        );
-        self.qp.a[0usize + 14usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3705071293848306,
-        );
-        self.qp.a[30usize + 14usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0019496793609797994,
-        );
-        self.qp.a[30usize + 14usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0018248337443842436,
-        );
-        self.qp.a[30usize + 14usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.005734784435090292,
-        );
-        self.qp.a[30usize + 14usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3705071293848306,
-        );
-        self.qp.a[0usize + 15usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.005557096119939996,
-        );
-        self.qp.a[0usize + 15usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0019496793609797994,
-        );
-        self.qp.a[0usize + 15usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0018248337443842436,
-        );
-        self.qp.a[0usize + 15usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3762419138199209,
-        );
-        self.qp.a[30usize + 15usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.005557096119939996,
-        );
-        self.qp.a[30usize + 15usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0019496793609797994,
-        );
-        self.qp.a[30usize + 15usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0018248337443842436,
-        );
-        self.qp.a[30usize + 15usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3762419138199209,
-        );
-        self.qp.a[0usize + 16usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.008968635743996482,
-        );
-        self.qp.a[0usize + 16usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.005557096119939996,
-        );
-        self.qp.a[0usize + 16usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0019496793609797994,
-        );
-        self.qp.a[0usize + 16usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.37806674756430514,
-        );
-        self.qp.a[30usize + 16usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.008968635743996482,
-        );
-        self.qp.a[30usize + 16usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.005557096119939996,
-        );
-        self.qp.a[30usize + 16usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0019496793609797994,
-        );
-        self.qp.a[30usize + 16usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.37806674756430514,
-        );
-        self.qp.a[0usize + 17usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.012158564463021514,
-        );
-        self.qp.a[0usize + 17usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.008968635743996482,
-        );
-        self.qp.a[0usize + 17usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.005557096119939996,
-        );
-        self.qp.a[0usize + 17usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.37611706820332536,
-        );
-        self.qp.a[30usize + 17usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.012158564463021514,
-        );
-        self.qp.a[30usize + 17usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.008968635743996482,
-        );
-        self.qp.a[30usize + 17usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.005557096119939996,
-        );
-        self.qp.a[30usize + 17usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.37611706820332536,
-        );
-        self.qp.a[0usize + 18usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.015104328098803348,
-        );
-        self.qp.a[0usize + 18usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.012158564463021514,
-        );
-        self.qp.a[0usize + 18usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.008968635743996482,
-        );
-        self.qp.a[0usize + 18usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.37055997208338537,
-        );
-        self.qp.a[30usize + 18usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.015104328098803348,
-        );
-        self.qp.a[30usize + 18usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.012158564463021514,
-        );
-        self.qp.a[30usize + 18usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.008968635743996482,
-        );
-        self.qp.a[30usize + 18usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.37055997208338537,
-        );
-        self.qp.a[0usize + 19usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0177866482979305,
-        );
-        self.qp.a[0usize + 19usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.015104328098803348,
-        );
-        self.qp.a[0usize + 19usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.012158564463021514,
-        );
-        self.qp.a[0usize + 19usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3615913363393889,
-        );
-        self.qp.a[30usize + 19usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0177866482979305,
-        );
-        self.qp.a[30usize + 19usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.015104328098803348,
-        );
-        self.qp.a[30usize + 19usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.012158564463021514,
-        );
-        self.qp.a[30usize + 19usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3615913363393889,
-        );
-        self.qp.a[0usize + 20usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.020189582906399925,
-        );
-        self.qp.a[0usize + 20usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0177866482979305,
-        );
-        self.qp.a[0usize + 20usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.015104328098803348,
-        );
-        self.qp.a[0usize + 20usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3494327718763674,
-        );
-        self.qp.a[30usize + 20usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.020189582906399925,
-        );
-        self.qp.a[30usize + 20usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0177866482979305,
-        );
-        self.qp.a[30usize + 20usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.015104328098803348,
-        );
-        self.qp.a[30usize + 20usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3494327718763674,
-        );
-        self.qp.a[0usize + 21usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.022300551300630765,
-        );
-        self.qp.a[0usize + 21usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.020189582906399925,
-        );
-        self.qp.a[0usize + 21usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0177866482979305,
-        );
-        self.qp.a[0usize + 21usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.33432844377756404,
-        );
-        self.qp.a[30usize + 21usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.022300551300630765,
-        );
-        self.qp.a[30usize + 21usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.020189582906399925,
-        );
-        self.qp.a[30usize + 21usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0177866482979305,
-        );
-        self.qp.a[30usize + 21usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.33432844377756404,
-        );
-        self.qp.a[0usize + 22usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0241103258008544,
-        );
-        self.qp.a[0usize + 22usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.022300551300630765,
-        );
-        self.qp.a[0usize + 22usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.020189582906399925,
-        );
-        self.qp.a[0usize + 22usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3165417954796335,
-        );
-        self.qp.a[30usize + 22usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0241103258008544,
-        );
-        self.qp.a[30usize + 22usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.022300551300630765,
-        );
-        self.qp.a[30usize + 22usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.020189582906399925,
-        );
-        self.qp.a[30usize + 22usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3165417954796335,
-        );
-        self.qp.a[0usize + 23usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02561299058090667,
-        );
-        self.qp.a[0usize + 23usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0241103258008544,
-        );
-        self.qp.a[0usize + 23usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.022300551300630765,
-        );
-        self.qp.a[0usize + 23usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.2963522125732336,
-        );
-        self.qp.a[30usize + 23usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02561299058090667,
-        );
-        self.qp.a[30usize + 23usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0241103258008544,
-        );
-        self.qp.a[30usize + 23usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.022300551300630765,
-        );
-        self.qp.a[30usize + 23usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.2963522125732336,
-        );
-        self.qp.a[0usize + 24usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.026805869751358888,
-        );
-        self.qp.a[0usize + 24usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02561299058090667,
-        );
-        self.qp.a[0usize + 24usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0241103258008544,
-        );
-        self.qp.a[0usize + 24usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.27405166127260283,
-        );
-        self.qp.a[30usize + 24usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.026805869751358888,
-        );
-        self.qp.a[30usize + 24usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02561299058090667,
-        );
-        self.qp.a[30usize + 24usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0241103258008544,
-        );
-        self.qp.a[30usize + 24usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.27405166127260283,
-        );
-        self.qp.a[0usize + 25usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02768942652910133,
-        );
-        self.qp.a[0usize + 25usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.026805869751358888,
-        );
-        self.qp.a[0usize + 25usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02561299058090667,
-        );
-        self.qp.a[0usize + 25usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.2499413354717484,
-        );
-        self.qp.a[30usize + 25usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02768942652910133,
-        );
-        self.qp.a[30usize + 25usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.026805869751358888,
-        );
-        self.qp.a[30usize + 25usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02561299058090667,
-        );
-        self.qp.a[30usize + 25usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.2499413354717484,
-        );
-        self.qp.a[0usize + 26usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.028267135614671608,
-        );
-        self.qp.a[0usize + 26usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02768942652910133,
-        );
-        self.qp.a[0usize + 26usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.026805869751358888,
-        );
-        self.qp.a[0usize + 26usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.22432834489084172,
-        );
-        self.qp.a[30usize + 26usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.028267135614671608,
-        );
-        self.qp.a[30usize + 26usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02768942652910133,
-        );
-        self.qp.a[30usize + 26usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.026805869751358888,
-        );
-        self.qp.a[30usize + 26usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.22432834489084172,
-        );
-        self.qp.a[0usize + 27usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.028545331077859313,
-        );
-        self.qp.a[0usize + 27usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.028267135614671608,
-        );
-        self.qp.a[0usize + 27usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02768942652910133,
-        );
-        self.qp.a[0usize + 27usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.19752247513948284,
-        );
-        self.qp.a[30usize + 27usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.028545331077859313,
-        );
-        self.qp.a[30usize + 27usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.028267135614671608,
-        );
-        self.qp.a[30usize + 27usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02768942652910133,
-        );
-        self.qp.a[30usize + 27usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.19752247513948284,
-        );
-        self.qp.a[0usize + 28usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02853303220179662,
-        );
-        self.qp.a[0usize + 28usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.028545331077859313,
-        );
-        self.qp.a[0usize + 28usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.028267135614671608,
-        );
-        self.qp.a[0usize + 28usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.1698330486103815,
-        );
-        self.qp.a[30usize + 28usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02853303220179662,
-        );
-        self.qp.a[30usize + 28usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.028545331077859313,
-        );
-        self.qp.a[30usize + 28usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.028267135614671608,
-        );
-        self.qp.a[30usize + 28usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.1698330486103815,
-        );
-        self.qp.a[0usize + 29usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.028241749855555744,
-        );
-        self.qp.a[0usize + 29usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02853303220179662,
-        );
-        self.qp.a[0usize + 29usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.028545331077859313,
-        );
-        self.qp.a[0usize + 29usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.1415659129957099,
-        );
-        self.qp.a[30usize + 29usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.028241749855555744,
-        );
-        self.qp.a[30usize + 29usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02853303220179662,
-        );
-        self.qp.a[30usize + 29usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.028545331077859313,
-        );
-        self.qp.a[30usize + 29usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.1415659129957099,
-        );
-        for k in 0..30usize {
-            let (v, r) = (4usize + 0usize + k, 0usize + k);
-            self.qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(4.0);
-            self.qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(200.0);
-            self.qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            self.qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
-        }
-        for k in 0..30usize {
-            let (v, r) = (4usize + 30usize + k, 30usize + k);
-            self.qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(4.0);
-            self.qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(200.0);
-            self.qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            self.qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(-1.0);
-        }
-    }
     /// Forgets the previous solution: the next solve starts cold, from zero moves.
     pub fn reset(&mut self) {
-        self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 4usize];
-        self.start = [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 4usize];
         self.solver.reset();
     }
-    ///The moves of the last successful solve.
+    /// The moves of the last successful solve.
     pub fn moves(&self) -> [MassSpringDamperInput<T>; 4usize] {
-        self.moves.map(MassSpringDamperInput::from_array)
+        self.solver.moves().map(MassSpringDamperInput::from_array)
     }
     ///The moves the next solve would start from (a linear model's solve does not use them): the last answer's, or what [`Self::set_moves`] set.
     pub fn start_moves(&self) -> [MassSpringDamperInput<T>; 4usize] {
-        self.start.map(MassSpringDamperInput::from_array)
+        self.solver.start_moves().map(MassSpringDamperInput::from_array)
     }
     ///Sets the moves the next solve starts from (a linear model's solve does not use them).
     pub fn set_moves(&mut self, moves: &[MassSpringDamperInput<T>; 4usize]) {
-        self.start = moves.map(|m| m.to_array());
+        self.solver.set_start(moves.map(|m| m.to_array()));
     }
     /// The QP of the last linearisation (the tests compare it with the witness's); after
     /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
     pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 64usize, 60usize> {
-        &self.qp
+        self.solver.qp()
     }
     /// The QP a solve would build at `moves`: the model linearised and condensed along
     /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
@@ -5438,1255 +6697,33 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
         &::mpc_runtime::qp::QpProblem<T, 64usize, 60usize>,
         ::mpc_runtime::mpc::SolveError,
     > {
-        Self::check(state, reference, params)?;
-        self.ubar.copy_from_slice(moves.as_flattened());
-        self.linearize_at(state, reference, params)?;
-        Ok(&self.qp)
-    }
-    /// `Err` for a non-finite argument.
-    fn check(
-        state: &MassSpringDamperState<T>,
-        reference: &MassSpringDamperReference<T>,
-        params: &MassSpringDamperParams<T>,
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
-        use ::mpc_runtime::mpc::{Argument, SolveError};
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
-        if !finite(&state.to_array()) {
-            return Err(SolveError::NonFinite(Argument::State));
-        }
-        if !reference.track.iter().all(|r| finite(r))
-            || !finite(&reference.input.to_array())
-        {
-            return Err(SolveError::NonFinite(Argument::Reference));
-        }
-        if !finite(&reference.previous_input.to_array()) {
-            return Err(SolveError::NonFinite(Argument::PreviousInput));
-        }
-        if !params.is_finite() {
-            return Err(SolveError::NonFinite(Argument::Params));
-        }
-        Ok(())
-    }
-    /// Simulates and linearises the model along the nominal moves `self.ubar`,
-    /// evaluates the penalties, condenses, and sets the QP's bounds; returns the
-    /// objective of the nominal moves, [`Self::objective`]'s sums in its order, from
-    /// the values the linearisation computes anyway (the SQP's line search needs no
-    /// other pass at a point it linearises).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    fn linearize_at(
-        &mut self,
-        state: &MassSpringDamperState<T>,
-        reference: &MassSpringDamperReference<T>,
-        params: &MassSpringDamperParams<T>,
-    ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
-        };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..30usize {
-            let m = k.min(3usize);
-            let u: [T; 1usize] = ::core::array::from_fn(|i| self.ubar[m * 1usize + i]);
-            let next = MassSpringDamper::step(&self.xbar[k], &u, &p);
-            let (obs, obs_jac) = MassSpringDamper::observe(&next, &p);
-            finite_model = finite_model & finite(&next) & finite(&obs)
-                & finite(&obs_jac);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(50.0) * e * e;
-            let v = <T as ::mpc_runtime::Scalar>::constant(-0.8) - obs[1usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(200.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(2.0) * v * v;
-            }
-            let v = obs[1usize] - <T as ::mpc_runtime::Scalar>::constant(0.8);
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(200.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(2.0) * v * v;
-            }
-            if k + 1 == 30usize {
-                let e = obs[0usize] - reference.track[k][0usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
-                let e = obs[1usize] - reference.track[k][1usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
-            }
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            self.xbar[k + 1] = next;
-        }
-        let moves: [[T; 1usize]; 4usize] = ::core::array::from_fn(|j| ::core::array::from_fn(|
-            i|
-        self.ubar[j * 1usize + i]));
-        for j in 0..4usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
-        }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        {
-            let c0: T = self.ubar[0usize];
-            let c1: T = self.ubar[1usize];
-            let c2: T = self.ubar[2usize];
-            let c3: T = self.ubar[3usize];
-            let c4: T = uref[0usize];
-            let c5: T = uprev[0usize];
-            let c9: T = c4 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
-            let c11: T = c5 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c12: T = c9 + c11;
-            let c14: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.22000000000000003);
-            let c15: T = c12 + c14;
-            let c16: T = c1 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c17: T = c15 + c16;
-            let c18: T = c0 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c19: T = c9 + c18;
-            let c20: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.22000000000000003);
-            let c21: T = c19 + c20;
-            let c22: T = c2 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c23: T = c21 + c22;
-            let c24: T = c9 + c16;
-            let c25: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.22000000000000003);
-            let c26: T = c24 + c25;
-            let c27: T = c3 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c28: T = c26 + c27;
-            let c29: T = c9 + c22;
-            let c30: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.12000000000000001);
-            let c31: T = c29 + c30;
-            let c38: T = self.obs[0usize][0usize];
-            let c39: T = self.obs[0usize][1usize];
-            let c40: T = reference.track[0usize][0usize];
-            let c44: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.04893153333333333);
-            let c45: T = c39 - c44;
-            let c46: T = c38 - c40;
-            let c49: T = c46
-                * <T as ::mpc_runtime::Scalar>::constant(0.12324583333333332);
-            let c50: T = c17 + c49;
-            let c53: T = self.obs[1usize][0usize];
-            let c54: T = self.obs[1usize][1usize];
-            let c55: T = reference.track[1usize][0usize];
-            let c67: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.0465336487616969);
-            let c68: T = c54 - c67;
-            let c69: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.04893153333333333);
-            let c70: T = c68 - c69;
-            let c71: T = c53 - c55;
-            let c73: T = c71
-                * <T as ::mpc_runtime::Scalar>::constant(0.3620677473510833);
-            let c74: T = c50 + c73;
-            let c77: T = <T as ::mpc_runtime::Scalar>::constant(0.12324583333333332)
-                * c71;
-            let c78: T = c23 + c77;
-            let c81: T = self.obs[2usize][0usize];
-            let c82: T = self.obs[2usize][1usize];
-            let c83: T = reference.track[2usize][0usize];
-            let c97: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.04377401419856881);
-            let c98: T = c82 - c97;
-            let c99: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.0465336487616969);
-            let c100: T = c98 - c99;
-            let c101: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.04893153333333333);
-            let c102: T = c100 - c101;
-            let c103: T = c81 - c83;
-            let c105: T = c103
-                * <T as ::mpc_runtime::Scalar>::constant(0.5879790922517267);
-            let c106: T = c74 + c105;
-            let c109: T = <T as ::mpc_runtime::Scalar>::constant(0.3620677473510833)
-                * c103;
-            let c110: T = c78 + c109;
-            let c113: T = <T as ::mpc_runtime::Scalar>::constant(0.12324583333333332)
-                * c103;
-            let c114: T = c28 + c113;
-            let c116: T = self.obs[3usize][0usize];
-            let c117: T = self.obs[3usize][1usize];
-            let c118: T = reference.track[3usize][0usize];
-            let c134: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.0406938431542533);
-            let c135: T = c117 - c134;
-            let c136: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.04377401419856881);
-            let c137: T = c135 - c136;
-            let c138: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.0465336487616969);
-            let c139: T = c137 - c138;
-            let c140: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.04893153333333333);
-            let c141: T = c139 - c140;
-            let c142: T = c116 - c118;
-            let c144: T = c142
-                * <T as ::mpc_runtime::Scalar>::constant(0.7992734168125487);
-            let c145: T = c106 + c144;
-            let c148: T = <T as ::mpc_runtime::Scalar>::constant(0.5879790922517267)
-                * c142;
-            let c149: T = c110 + c148;
-            let c152: T = <T as ::mpc_runtime::Scalar>::constant(0.3620677473510833)
-                * c142;
-            let c153: T = c114 + c152;
-            let c156: T = <T as ::mpc_runtime::Scalar>::constant(0.12324583333333332)
-                * c142;
-            let c157: T = c31 + c156;
-            let c160: T = self.obs[4usize][0usize];
-            let c161: T = self.obs[4usize][1usize];
-            let c162: T = reference.track[4usize][0usize];
-            let c180: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.03733587262211058);
-            let c181: T = c161 - c180;
-            let c182: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.0406938431542533);
-            let c183: T = c181 - c182;
-            let c184: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.04377401419856881);
-            let c185: T = c183 - c184;
-            let c186: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.09546518209503023);
-            let c187: T = c185 - c186;
-            let c188: T = c160 - c162;
-            let c190: T = c188
-                * <T as ::mpc_runtime::Scalar>::constant(0.9944543463562775);
-            let c191: T = c145 + c190;
-            let c194: T = <T as ::mpc_runtime::Scalar>::constant(0.7992734168125487)
-                * c188;
-            let c195: T = c149 + c194;
-            let c198: T = <T as ::mpc_runtime::Scalar>::constant(0.5879790922517267)
-                * c188;
-            let c199: T = c153 + c198;
-            let c203: T = c188
-                * <T as ::mpc_runtime::Scalar>::constant(0.4853135806844166);
-            let c204: T = c157 + c203;
-            let c213: T = self.obs[5usize][0usize];
-            let c214: T = self.obs[5usize][1usize];
-            let c215: T = reference.track[5usize][0usize];
-            let c239: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.03374388475625028);
-            let c240: T = c214 - c239;
-            let c241: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.03733587262211058);
-            let c242: T = c240 - c241;
-            let c243: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.0406938431542533);
-            let c244: T = c242 - c243;
-            let c245: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.13923919629359904);
-            let c246: T = c244 - c245;
-            let c247: T = c213 - c215;
-            let c249: T = c247
-                * <T as ::mpc_runtime::Scalar>::constant(1.172242001744921);
-            let c250: T = c191 + c249;
-            let c253: T = <T as ::mpc_runtime::Scalar>::constant(0.9944543463562775)
-                * c247;
-            let c254: T = c195 + c253;
-            let c257: T = <T as ::mpc_runtime::Scalar>::constant(0.7992734168125487)
-                * c247;
-            let c258: T = c199 + c257;
-            let c262: T = c247
-                * <T as ::mpc_runtime::Scalar>::constant(1.0732926729361434);
-            let c263: T = c204 + c262;
-            let c272: T = self.obs[6usize][0usize];
-            let c273: T = self.obs[6usize][1usize];
-            let c274: T = reference.track[6usize][0usize];
-            let c298: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.029962237067660862);
-            let c299: T = c273 - c298;
-            let c300: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.03374388475625028);
-            let c301: T = c299 - c300;
-            let c302: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.03733587262211058);
-            let c303: T = c301 - c302;
-            let c304: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.17993303944785233);
-            let c305: T = c303 - c304;
-            let c306: T = c272 - c274;
-            let c308: T = c306
-                * <T as ::mpc_runtime::Scalar>::constant(1.3315770462246475);
-            let c309: T = c250 + c308;
-            let c312: T = <T as ::mpc_runtime::Scalar>::constant(1.172242001744921)
-                * c306;
-            let c313: T = c254 + c312;
-            let c316: T = <T as ::mpc_runtime::Scalar>::constant(0.9944543463562775)
-                * c306;
-            let c317: T = c258 + c316;
-            let c321: T = c306
-                * <T as ::mpc_runtime::Scalar>::constant(1.872566089748692);
-            let c322: T = c263 + c321;
-            let c331: T = self.obs[7usize][0usize];
-            let c332: T = self.obs[7usize][1usize];
-            let c333: T = reference.track[7usize][0usize];
-            let c357: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.026035405406239772);
-            let c358: T = c332 - c357;
-            let c359: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.029962237067660862);
-            let c360: T = c358 - c359;
-            let c361: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.03374388475625028);
-            let c362: T = c360 - c361;
-            let c363: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.2172689120699629);
-            let c364: T = c362 - c363;
-            let c365: T = c331 - c333;
-            let c367: T = c365
-                * <T as ::mpc_runtime::Scalar>::constant(1.471622413498016);
-            let c368: T = c309 + c367;
-            let c371: T = <T as ::mpc_runtime::Scalar>::constant(1.3315770462246475)
-                * c365;
-            let c372: T = c313 + c371;
-            let c375: T = <T as ::mpc_runtime::Scalar>::constant(1.172242001744921)
-                * c365;
-            let c376: T = c317 + c375;
-            let c380: T = c365
-                * <T as ::mpc_runtime::Scalar>::constant(2.8670204361049696);
-            let c381: T = c322 + c380;
-            let c390: T = self.obs[8usize][0usize];
-            let c391: T = self.obs[8usize][1usize];
-            let c392: T = reference.track[8usize][0usize];
-            let c416: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.022007543703629086);
-            let c417: T = c391 - c416;
-            let c418: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.026035405406239772);
-            let c419: T = c417 - c418;
-            let c420: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.029962237067660862);
-            let c421: T = c419 - c420;
-            let c422: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.2510127968262132);
-            let c423: T = c421 - c422;
-            let c424: T = c390 - c392;
-            let c426: T = c424 * <T as ::mpc_runtime::Scalar>::constant(1.5917627910181);
-            let c427: T = c368 + c426;
-            let c430: T = <T as ::mpc_runtime::Scalar>::constant(1.471622413498016)
-                * c424;
-            let c431: T = c372 + c430;
-            let c434: T = <T as ::mpc_runtime::Scalar>::constant(1.3315770462246475)
-                * c424;
-            let c435: T = c376 + c434;
-            let c439: T = c424
-                * <T as ::mpc_runtime::Scalar>::constant(4.0392624378498905);
-            let c440: T = c381 + c439;
-            let c449: T = self.obs[9usize][0usize];
-            let c450: T = self.obs[9usize][1usize];
-            let c451: T = reference.track[9usize][0usize];
-            let c475: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.01792206413174054);
-            let c476: T = c450 - c475;
-            let c477: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.022007543703629086);
-            let c478: T = c476 - c477;
-            let c479: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.026035405406239772);
-            let c480: T = c478 - c479;
-            let c481: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.28097503389387407);
-            let c482: T = c480 - c481;
-            let c483: T = c449 - c451;
-            let c485: T = c483
-                * <T as ::mpc_runtime::Scalar>::constant(1.6916019515840712);
-            let c486: T = c427 + c485;
-            let c489: T = <T as ::mpc_runtime::Scalar>::constant(1.5917627910181) * c483;
-            let c490: T = c431 + c489;
-            let c493: T = <T as ::mpc_runtime::Scalar>::constant(1.471622413498016)
-                * c483;
-            let c494: T = c435 + c493;
-            let c498: T = c483
-                * <T as ::mpc_runtime::Scalar>::constant(5.370839484074538);
-            let c499: T = c440 + c498;
-            let c508: T = self.obs[10usize][0usize];
-            let c509: T = self.obs[10usize][1usize];
-            let c510: T = reference.track[10usize][0usize];
-            let c534: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.013821240988583519);
-            let c535: T = c509 - c534;
-            let c536: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.01792206413174054);
-            let c537: T = c535 - c536;
-            let c538: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.022007543703629086);
-            let c539: T = c537 - c538;
-            let c540: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.30701043930011385);
-            let c541: T = c539 - c540;
-            let c542: T = c508 - c510;
-            let c544: T = c542
-                * <T as ::mpc_runtime::Scalar>::constant(1.7709580437428603);
-            let c545: T = c486 + c544;
-            let c548: T = <T as ::mpc_runtime::Scalar>::constant(1.6916019515840712)
-                * c542;
-            let c549: T = c490 + c548;
-            let c552: T = <T as ::mpc_runtime::Scalar>::constant(1.5917627910181) * c542;
-            let c553: T = c494 + c552;
-            let c557: T = c542
-                * <T as ::mpc_runtime::Scalar>::constant(6.842461897572555);
-            let c558: T = c499 + c557;
-            let c567: T = self.obs[11usize][0usize];
-            let c568: T = self.obs[11usize][1usize];
-            let c569: T = reference.track[11usize][0usize];
-            let c593: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.0097458412607637);
-            let c594: T = c568 - c593;
-            let c595: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.013821240988583519);
-            let c596: T = c594 - c595;
-            let c597: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.01792206413174054);
-            let c598: T = c596 - c597;
-            let c599: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.3290179830037429);
-            let c600: T = c598 - c599;
-            let c601: T = c567 - c569;
-            let c603: T = c601
-                * <T as ::mpc_runtime::Scalar>::constant(1.8298569671609726);
-            let c604: T = c545 + c603;
-            let c607: T = <T as ::mpc_runtime::Scalar>::constant(1.7709580437428603)
-                * c601;
-            let c608: T = c549 + c607;
-            let c611: T = <T as ::mpc_runtime::Scalar>::constant(1.6916019515840712)
-                * c601;
-            let c612: T = c553 + c611;
-            let c616: T = c601
-                * <T as ::mpc_runtime::Scalar>::constant(8.434224688590655);
-            let c617: T = c558 + c616;
-            let c626: T = self.obs[12usize][0usize];
-            let c627: T = self.obs[12usize][1usize];
-            let c628: T = reference.track[12usize][0usize];
-            let c652: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.005734784435090292);
-            let c653: T = c627 - c652;
-            let c654: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.0097458412607637);
-            let c655: T = c653 - c654;
-            let c656: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.013821240988583519);
-            let c657: T = c655 - c656;
-            let c658: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.34694004713548343);
-            let c659: T = c657 - c658;
-            let c660: T = c626 - c628;
-            let c662: T = c660
-                * <T as ::mpc_runtime::Scalar>::constant(1.8685239729402738);
-            let c663: T = c604 + c662;
-            let c666: T = <T as ::mpc_runtime::Scalar>::constant(1.8298569671609726)
-                * c660;
-            let c667: T = c608 + c666;
-            let c670: T = <T as ::mpc_runtime::Scalar>::constant(1.7709580437428603)
-                * c660;
-            let c671: T = c612 + c670;
-            let c675: T = c660
-                * <T as ::mpc_runtime::Scalar>::constant(10.125826640174726);
-            let c676: T = c617 + c675;
-            let c685: T = self.obs[13usize][0usize];
-            let c686: T = self.obs[13usize][1usize];
-            let c687: T = reference.track[13usize][0usize];
-            let c711: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.0018248337443842436);
-            let c712: T = c686 - c711;
-            let c713: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.005734784435090292);
-            let c714: T = c712 - c713;
-            let c715: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.0097458412607637);
-            let c716: T = c714 - c715;
-            let c717: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.36076128812406694);
-            let c718: T = c716 - c717;
-            let c719: T = c685 - c687;
-            let c721: T = c719
-                * <T as ::mpc_runtime::Scalar>::constant(1.8873736407488506);
-            let c722: T = c663 + c721;
-            let c725: T = <T as ::mpc_runtime::Scalar>::constant(1.8685239729402738)
-                * c719;
-            let c726: T = c667 + c725;
-            let c729: T = <T as ::mpc_runtime::Scalar>::constant(1.8298569671609726)
-                * c719;
-            let c730: T = c671 + c729;
-            let c734: T = c719
-                * <T as ::mpc_runtime::Scalar>::constant(11.896784683917588);
-            let c735: T = c676 + c734;
-            let c744: T = self.obs[14usize][0usize];
-            let c745: T = self.obs[14usize][1usize];
-            let c746: T = reference.track[14usize][0usize];
-            let c770: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.0019496793609797994);
-            let c771: T = c745 - c770;
-            let c772: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.0018248337443842436);
-            let c773: T = c771 - c772;
-            let c774: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.005734784435090292);
-            let c775: T = c773 - c774;
-            let c776: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.3705071293848306);
-            let c777: T = c775 - c776;
-            let c778: T = c744 - c746;
-            let c780: T = c778
-                * <T as ::mpc_runtime::Scalar>::constant(1.886998394581345);
-            let c781: T = c722 + c780;
-            let c784: T = <T as ::mpc_runtime::Scalar>::constant(1.8873736407488506)
-                * c778;
-            let c785: T = c726 + c784;
-            let c788: T = <T as ::mpc_runtime::Scalar>::constant(1.8685239729402738)
-                * c778;
-            let c789: T = c730 + c788;
-            let c793: T = c778
-                * <T as ::mpc_runtime::Scalar>::constant(13.726641651078559);
-            let c794: T = c735 + c793;
-            let c803: T = self.obs[15usize][0usize];
-            let c804: T = self.obs[15usize][1usize];
-            let c805: T = reference.track[15usize][0usize];
-            let c829: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.005557096119939996);
-            let c830: T = c804 - c829;
-            let c831: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.0019496793609797994);
-            let c832: T = c830 - c831;
-            let c833: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.0018248337443842436);
-            let c834: T = c832 - c833;
-            let c835: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.3762419138199209);
-            let c836: T = c834 - c835;
-            let c837: T = c803 - c805;
-            let c839: T = c837
-                * <T as ::mpc_runtime::Scalar>::constant(1.8681557269316824);
-            let c840: T = c781 + c839;
-            let c843: T = <T as ::mpc_runtime::Scalar>::constant(1.886998394581345)
-                * c837;
-            let c844: T = c785 + c843;
-            let c847: T = <T as ::mpc_runtime::Scalar>::constant(1.8873736407488506)
-                * c837;
-            let c848: T = c789 + c847;
-            let c852: T = c837
-                * <T as ::mpc_runtime::Scalar>::constant(15.595165624018831);
-            let c853: T = c794 + c852;
-            let c862: T = self.obs[16usize][0usize];
-            let c863: T = self.obs[16usize][1usize];
-            let c864: T = reference.track[16usize][0usize];
-            let c888: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.008968635743996482);
-            let c889: T = c863 - c888;
-            let c890: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.005557096119939996);
-            let c891: T = c889 - c890;
-            let c892: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(-0.0019496793609797994);
-            let c893: T = c891 - c892;
-            let c894: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.37806674756430514);
-            let c895: T = c893 - c894;
-            let c896: T = c862 - c864;
-            let c898: T = c896
-                * <T as ::mpc_runtime::Scalar>::constant(1.8317543071542586);
-            let c899: T = c840 + c898;
-            let c902: T = <T as ::mpc_runtime::Scalar>::constant(1.8681557269316824)
-                * c896;
-            let c903: T = c844 + c902;
-            let c906: T = <T as ::mpc_runtime::Scalar>::constant(1.886998394581345)
-                * c896;
-            let c907: T = c848 + c906;
-            let c911: T = c896
-                * <T as ::mpc_runtime::Scalar>::constant(17.48253926476768);
-            let c912: T = c853 + c911;
-            let c921: T = self.obs[17usize][0usize];
-            let c922: T = self.obs[17usize][1usize];
-            let c923: T = reference.track[17usize][0usize];
-            let c947: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.012158564463021514);
-            let c948: T = c922 - c947;
-            let c949: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.008968635743996482);
-            let c950: T = c948 - c949;
-            let c951: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(-0.005557096119939996);
-            let c952: T = c950 - c951;
-            let c953: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.37611706820332536);
-            let c954: T = c952 - c953;
-            let c955: T = c921 - c923;
-            let c957: T = c955
-                * <T as ::mpc_runtime::Scalar>::constant(1.7788391538261838);
-            let c958: T = c899 + c957;
-            let c961: T = <T as ::mpc_runtime::Scalar>::constant(1.8317543071542586)
-                * c955;
-            let c962: T = c903 + c961;
-            let c965: T = <T as ::mpc_runtime::Scalar>::constant(1.8681557269316824)
-                * c955;
-            let c966: T = c907 + c965;
-            let c970: T = c955
-                * <T as ::mpc_runtime::Scalar>::constant(19.369537659349024);
-            let c971: T = c912 + c970;
-            let c980: T = self.obs[18usize][0usize];
-            let c981: T = self.obs[18usize][1usize];
-            let c982: T = reference.track[18usize][0usize];
-            let c1006: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.015104328098803348);
-            let c1007: T = c981 - c1006;
-            let c1008: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.012158564463021514);
-            let c1009: T = c1007 - c1008;
-            let c1010: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(-0.008968635743996482);
-            let c1011: T = c1009 - c1010;
-            let c1012: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.37055997208338537);
-            let c1013: T = c1011 - c1012;
-            let c1014: T = c980 - c982;
-            let c1016: T = c1014
-                * <T as ::mpc_runtime::Scalar>::constant(1.710576053040231);
-            let c1017: T = c958 + c1016;
-            let c1020: T = <T as ::mpc_runtime::Scalar>::constant(1.7788391538261838)
-                * c1014;
-            let c1021: T = c962 + c1020;
-            let c1024: T = <T as ::mpc_runtime::Scalar>::constant(1.8317543071542586)
-                * c1014;
-            let c1025: T = c966 + c1024;
-            let c1029: T = c1014
-                * <T as ::mpc_runtime::Scalar>::constant(21.237693386280707);
-            let c1030: T = c971 + c1029;
-            let c1039: T = self.obs[19usize][0usize];
-            let c1040: T = self.obs[19usize][1usize];
-            let c1041: T = reference.track[19usize][0usize];
-            let c1065: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.0177866482979305);
-            let c1066: T = c1040 - c1065;
-            let c1067: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.015104328098803348);
-            let c1068: T = c1066 - c1067;
-            let c1069: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(-0.012158564463021514);
-            let c1070: T = c1068 - c1069;
-            let c1071: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.3615913363393889);
-            let c1072: T = c1070 - c1071;
-            let c1073: T = c1039 - c1041;
-            let c1075: T = c1073
-                * <T as ::mpc_runtime::Scalar>::constant(1.6282354048103318);
-            let c1076: T = c1017 + c1075;
-            let c1079: T = <T as ::mpc_runtime::Scalar>::constant(1.710576053040231)
-                * c1073;
-            let c1080: T = c1021 + c1079;
-            let c1083: T = <T as ::mpc_runtime::Scalar>::constant(1.7788391538261838)
-                * c1073;
-            let c1084: T = c1025 + c1083;
-            let c1088: T = c1073
-                * <T as ::mpc_runtime::Scalar>::constant(23.069447693434967);
-            let c1089: T = c1030 + c1088;
-            let c1098: T = self.obs[20usize][0usize];
-            let c1099: T = self.obs[20usize][1usize];
-            let c1100: T = reference.track[20usize][0usize];
-            let c1124: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.020189582906399925);
-            let c1125: T = c1099 - c1124;
-            let c1126: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.0177866482979305);
-            let c1127: T = c1125 - c1126;
-            let c1128: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(-0.015104328098803348);
-            let c1129: T = c1127 - c1128;
-            let c1130: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.3494327718763674);
-            let c1131: T = c1129 - c1130;
-            let c1132: T = c1098 - c1100;
-            let c1134: T = c1132
-                * <T as ::mpc_runtime::Scalar>::constant(1.5331756782293382);
-            let c1135: T = c1076 + c1134;
-            let c1138: T = <T as ::mpc_runtime::Scalar>::constant(1.6282354048103318)
-                * c1132;
-            let c1139: T = c1080 + c1138;
-            let c1142: T = <T as ::mpc_runtime::Scalar>::constant(1.710576053040231)
-                * c1132;
-            let c1143: T = c1084 + c1142;
-            let c1147: T = c1132
-                * <T as ::mpc_runtime::Scalar>::constant(24.848286847261146);
-            let c1148: T = c1089 + c1147;
-            let c1157: T = self.obs[21usize][0usize];
-            let c1158: T = self.obs[21usize][1usize];
-            let c1159: T = reference.track[21usize][0usize];
-            let c1183: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.022300551300630765);
-            let c1184: T = c1158 - c1183;
-            let c1185: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.020189582906399925);
-            let c1186: T = c1184 - c1185;
-            let c1187: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(-0.0177866482979305);
-            let c1188: T = c1186 - c1187;
-            let c1189: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.33432844377756404);
-            let c1190: T = c1188 - c1189;
-            let c1191: T = c1157 - c1159;
-            let c1193: T = c1191
-                * <T as ::mpc_runtime::Scalar>::constant(1.426826652767887);
-            let c1194: T = c1135 + c1193;
-            let c1197: T = <T as ::mpc_runtime::Scalar>::constant(1.5331756782293382)
-                * c1191;
-            let c1198: T = c1139 + c1197;
-            let c1201: T = <T as ::mpc_runtime::Scalar>::constant(1.6282354048103318)
-                * c1191;
-            let c1202: T = c1143 + c1201;
-            let c1206: T = c1191
-                * <T as ::mpc_runtime::Scalar>::constant(26.558862900301385);
-            let c1207: T = c1148 + c1206;
-            let c1216: T = self.obs[22usize][0usize];
-            let c1217: T = self.obs[22usize][1usize];
-            let c1218: T = reference.track[22usize][0usize];
-            let c1242: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.0241103258008544);
-            let c1243: T = c1217 - c1242;
-            let c1244: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.022300551300630765);
-            let c1245: T = c1243 - c1244;
-            let c1246: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(-0.020189582906399925);
-            let c1247: T = c1245 - c1246;
-            let c1248: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.3165417954796335);
-            let c1249: T = c1247 - c1248;
-            let c1250: T = c1216 - c1218;
-            let c1252: T = c1250
-                * <T as ::mpc_runtime::Scalar>::constant(1.310672618242331);
-            let c1253: T = c1194 + c1252;
-            let c1256: T = <T as ::mpc_runtime::Scalar>::constant(1.426826652767887)
-                * c1250;
-            let c1257: T = c1198 + c1256;
-            let c1260: T = <T as ::mpc_runtime::Scalar>::constant(1.5331756782293382)
-                * c1250;
-            let c1261: T = c1202 + c1260;
-            let c1265: T = c1250
-                * <T as ::mpc_runtime::Scalar>::constant(28.187098305111718);
-            let c1266: T = c1207 + c1265;
-            let c1275: T = self.obs[23usize][0usize];
-            let c1276: T = self.obs[23usize][1usize];
-            let c1277: T = reference.track[23usize][0usize];
-            let c1301: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.02561299058090667);
-            let c1302: T = c1276 - c1301;
-            let c1303: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.0241103258008544);
-            let c1304: T = c1302 - c1303;
-            let c1305: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(-0.022300551300630765);
-            let c1306: T = c1304 - c1305;
-            let c1307: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.2963522125732336);
-            let c1308: T = c1306 - c1307;
-            let c1309: T = c1275 - c1277;
-            let c1311: T = c1309
-                * <T as ::mpc_runtime::Scalar>::constant(1.1862356996196293);
-            let c1312: T = c1253 + c1311;
-            let c1315: T = <T as ::mpc_runtime::Scalar>::constant(1.310672618242331)
-                * c1309;
-            let c1316: T = c1257 + c1315;
-            let c1319: T = <T as ::mpc_runtime::Scalar>::constant(1.426826652767887)
-                * c1309;
-            let c1320: T = c1261 + c1319;
-            let c1324: T = c1309
-                * <T as ::mpc_runtime::Scalar>::constant(29.720273983341055);
-            let c1325: T = c1266 + c1324;
-            let c1334: T = self.obs[24usize][0usize];
-            let c1335: T = self.obs[24usize][1usize];
-            let c1336: T = reference.track[24usize][0usize];
-            let c1360: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.026805869751358888);
-            let c1361: T = c1335 - c1360;
-            let c1362: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.02561299058090667);
-            let c1363: T = c1361 - c1362;
-            let c1364: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(-0.0241103258008544);
-            let c1365: T = c1363 - c1364;
-            let c1366: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.27405166127260283);
-            let c1367: T = c1365 - c1366;
-            let c1368: T = c1334 - c1336;
-            let c1370: T = c1368
-                * <T as ::mpc_runtime::Scalar>::constant(1.0550594650888556);
-            let c1371: T = c1312 + c1370;
-            let c1374: T = <T as ::mpc_runtime::Scalar>::constant(1.1862356996196293)
-                * c1368;
-            let c1375: T = c1316 + c1374;
-            let c1378: T = <T as ::mpc_runtime::Scalar>::constant(1.310672618242331)
-                * c1368;
-            let c1379: T = c1320 + c1378;
-            let c1383: T = c1368
-                * <T as ::mpc_runtime::Scalar>::constant(31.14710063610894);
-            let c1384: T = c1325 + c1383;
-            let c1393: T = self.obs[25usize][0usize];
-            let c1394: T = self.obs[25usize][1usize];
-            let c1395: T = reference.track[25usize][0usize];
-            let c1419: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.02768942652910133);
-            let c1420: T = c1394 - c1419;
-            let c1421: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.026805869751358888);
-            let c1422: T = c1420 - c1421;
-            let c1423: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(-0.02561299058090667);
-            let c1424: T = c1422 - c1423;
-            let c1425: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.2499413354717484);
-            let c1426: T = c1424 - c1425;
-            let c1427: T = c1393 - c1395;
-            let c1429: T = c1427
-                * <T as ::mpc_runtime::Scalar>::constant(0.9186929668424508);
-            let c1430: T = c1371 + c1429;
-            let c1433: T = <T as ::mpc_runtime::Scalar>::constant(1.0550594650888556)
-                * c1427;
-            let c1434: T = c1375 + c1433;
-            let c1437: T = <T as ::mpc_runtime::Scalar>::constant(1.1862356996196293)
-                * c1427;
-            let c1438: T = c1379 + c1437;
-            let c1442: T = c1427
-                * <T as ::mpc_runtime::Scalar>::constant(32.45777325435128);
-            let c1443: T = c1384 + c1442;
-            let c1452: T = self.obs[26usize][0usize];
-            let c1453: T = self.obs[26usize][1usize];
-            let c1454: T = reference.track[26usize][0usize];
-            let c1478: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.028267135614671608);
-            let c1479: T = c1453 - c1478;
-            let c1480: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.02768942652910133);
-            let c1481: T = c1479 - c1480;
-            let c1482: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(-0.026805869751358888);
-            let c1483: T = c1481 - c1482;
-            let c1484: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.22432834489084172);
-            let c1485: T = c1483 - c1484;
-            let c1486: T = c1452 - c1454;
-            let c1488: T = c1486
-                * <T as ::mpc_runtime::Scalar>::constant(0.7786753539124516);
-            let c1489: T = c1430 + c1488;
-            let c1492: T = <T as ::mpc_runtime::Scalar>::constant(0.9186929668424508)
-                * c1486;
-            let c1493: T = c1434 + c1492;
-            let c1496: T = <T as ::mpc_runtime::Scalar>::constant(1.0550594650888556)
-                * c1486;
-            let c1497: T = c1438 + c1496;
-            let c1501: T = c1486
-                * <T as ::mpc_runtime::Scalar>::constant(33.64400895397091);
-            let c1502: T = c1443 + c1501;
-            let c1511: T = self.obs[27usize][0usize];
-            let c1512: T = self.obs[27usize][1usize];
-            let c1513: T = reference.track[27usize][0usize];
-            let c1537: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.028545331077859313);
-            let c1538: T = c1512 - c1537;
-            let c1539: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.028267135614671608);
-            let c1540: T = c1538 - c1539;
-            let c1541: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(-0.02768942652910133);
-            let c1542: T = c1540 - c1541;
-            let c1543: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.19752247513948284);
-            let c1544: T = c1542 - c1543;
-            let c1545: T = c1511 - c1513;
-            let c1547: T = c1545
-                * <T as ::mpc_runtime::Scalar>::constant(0.6365211853401731);
-            let c1548: T = c1489 + c1547;
-            let c1551: T = <T as ::mpc_runtime::Scalar>::constant(0.7786753539124516)
-                * c1545;
-            let c1552: T = c1493 + c1551;
-            let c1555: T = <T as ::mpc_runtime::Scalar>::constant(0.9186929668424508)
-                * c1545;
-            let c1556: T = c1497 + c1555;
-            let c1560: T = c1545
-                * <T as ::mpc_runtime::Scalar>::constant(34.69906841905976);
-            let c1561: T = c1502 + c1560;
-            let c1570: T = self.obs[28usize][0usize];
-            let c1571: T = self.obs[28usize][1usize];
-            let c1572: T = reference.track[28usize][0usize];
-            let c1596: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.02853303220179662);
-            let c1597: T = c1571 - c1596;
-            let c1598: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.028545331077859313);
-            let c1599: T = c1597 - c1598;
-            let c1600: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(-0.028267135614671608);
-            let c1601: T = c1599 - c1600;
-            let c1602: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.1698330486103815);
-            let c1603: T = c1601 - c1602;
-            let c1604: T = c1570 - c1572;
-            let c1606: T = c1604
-                * <T as ::mpc_runtime::Scalar>::constant(0.49370656006857944);
-            let c1607: T = c1548 + c1606;
-            let c1610: T = <T as ::mpc_runtime::Scalar>::constant(0.6365211853401731)
-                * c1604;
-            let c1611: T = c1552 + c1610;
-            let c1614: T = <T as ::mpc_runtime::Scalar>::constant(0.7786753539124516)
-                * c1604;
-            let c1615: T = c1556 + c1614;
-            let c1619: T = c1604
-                * <T as ::mpc_runtime::Scalar>::constant(35.61776138590221);
-            let c1620: T = c1561 + c1619;
-            let c1629: T = self.obs[29usize][0usize];
-            let c1630: T = self.obs[29usize][1usize];
-            let c1631: T = reference.track[29usize][0usize];
-            let c1632: T = reference.track[29usize][1usize];
-            let c1655: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.028241749855555744);
-            let c1656: T = c1630 - c1655;
-            let c1657: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.02853303220179662);
-            let c1658: T = c1656 - c1657;
-            let c1659: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(-0.028545331077859313);
-            let c1660: T = c1658 - c1659;
-            let c1661: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.1415659129957099);
-            let c1662: T = c1660 - c1661;
-            let c1663: T = c1629 - c1631;
-            let c1665: T = c1663
-                * <T as ::mpc_runtime::Scalar>::constant(0.3516561673835395);
-            let c1666: T = c1607 + c1665;
-            let c1669: T = <T as ::mpc_runtime::Scalar>::constant(0.49370656006857944)
-                * c1663;
-            let c1670: T = c1611 + c1669;
-            let c1673: T = <T as ::mpc_runtime::Scalar>::constant(0.6365211853401731)
-                * c1663;
-            let c1674: T = c1615 + c1673;
-            let c1678: T = c1663
-                * <T as ::mpc_runtime::Scalar>::constant(36.39643673981466);
-            let c1679: T = c1620 + c1678;
-            let c1690: T = c1663
-                * <T as ::mpc_runtime::Scalar>::constant(0.703312334767079);
-            let c1691: T = c1666 + c1690;
-            let c1695: T = c1663
-                * <T as ::mpc_runtime::Scalar>::constant(0.9874131201371589);
-            let c1696: T = c1670 + c1695;
-            let c1702: T = c1663
-                * <T as ::mpc_runtime::Scalar>::constant(1.2730423706803462);
-            let c1703: T = c1674 + c1702;
-            let c1711: T = c1663
-                * <T as ::mpc_runtime::Scalar>::constant(72.79287347962932);
-            let c1712: T = c1679 + c1711;
-            let c1721: T = c1630 - c1632;
-            let c1724: T = c1721
-                * <T as ::mpc_runtime::Scalar>::constant(-0.5648349971111148);
-            let c1725: T = c1691 + c1724;
-            let c1729: T = c1721
-                * <T as ::mpc_runtime::Scalar>::constant(-0.5706606440359324);
-            let c1730: T = c1696 + c1729;
-            let c1736: T = c1721
-                * <T as ::mpc_runtime::Scalar>::constant(-0.5709066215571863);
-            let c1737: T = c1703 + c1736;
-            let c1745: T = c1721
-                * <T as ::mpc_runtime::Scalar>::constant(2.8313182599141977);
-            let c1746: T = c1712 + c1745;
-            self.qp.g[0usize] = c1725;
-            self.qp.g[1usize] = c1730;
-            self.qp.g[2usize] = c1737;
-            self.qp.g[3usize] = c1746;
-            self.offset[0usize + 0usize] = c45;
-            self.offset[30usize + 0usize] = c45;
-            self.offset[0usize + 1usize] = c70;
-            self.offset[30usize + 1usize] = c70;
-            self.offset[0usize + 2usize] = c102;
-            self.offset[30usize + 2usize] = c102;
-            self.offset[0usize + 3usize] = c141;
-            self.offset[30usize + 3usize] = c141;
-            self.offset[0usize + 4usize] = c187;
-            self.offset[30usize + 4usize] = c187;
-            self.offset[0usize + 5usize] = c246;
-            self.offset[30usize + 5usize] = c246;
-            self.offset[0usize + 6usize] = c305;
-            self.offset[30usize + 6usize] = c305;
-            self.offset[0usize + 7usize] = c364;
-            self.offset[30usize + 7usize] = c364;
-            self.offset[0usize + 8usize] = c423;
-            self.offset[30usize + 8usize] = c423;
-            self.offset[0usize + 9usize] = c482;
-            self.offset[30usize + 9usize] = c482;
-            self.offset[0usize + 10usize] = c541;
-            self.offset[30usize + 10usize] = c541;
-            self.offset[0usize + 11usize] = c600;
-            self.offset[30usize + 11usize] = c600;
-            self.offset[0usize + 12usize] = c659;
-            self.offset[30usize + 12usize] = c659;
-            self.offset[0usize + 13usize] = c718;
-            self.offset[30usize + 13usize] = c718;
-            self.offset[0usize + 14usize] = c777;
-            self.offset[30usize + 14usize] = c777;
-            self.offset[0usize + 15usize] = c836;
-            self.offset[30usize + 15usize] = c836;
-            self.offset[0usize + 16usize] = c895;
-            self.offset[30usize + 16usize] = c895;
-            self.offset[0usize + 17usize] = c954;
-            self.offset[30usize + 17usize] = c954;
-            self.offset[0usize + 18usize] = c1013;
-            self.offset[30usize + 18usize] = c1013;
-            self.offset[0usize + 19usize] = c1072;
-            self.offset[30usize + 19usize] = c1072;
-            self.offset[0usize + 20usize] = c1131;
-            self.offset[30usize + 20usize] = c1131;
-            self.offset[0usize + 21usize] = c1190;
-            self.offset[30usize + 21usize] = c1190;
-            self.offset[0usize + 22usize] = c1249;
-            self.offset[30usize + 22usize] = c1249;
-            self.offset[0usize + 23usize] = c1308;
-            self.offset[30usize + 23usize] = c1308;
-            self.offset[0usize + 24usize] = c1367;
-            self.offset[30usize + 24usize] = c1367;
-            self.offset[0usize + 25usize] = c1426;
-            self.offset[30usize + 25usize] = c1426;
-            self.offset[0usize + 26usize] = c1485;
-            self.offset[30usize + 26usize] = c1485;
-            self.offset[0usize + 27usize] = c1544;
-            self.offset[30usize + 27usize] = c1544;
-            self.offset[0usize + 28usize] = c1603;
-            self.offset[30usize + 28usize] = c1603;
-            self.offset[0usize + 29usize] = c1662;
-            self.offset[30usize + 29usize] = c1662;
-        }
-        for a in 0..4usize {
-            let mut s = <T as ::mpc_runtime::Real>::ZERO;
-            for b in 0..4usize {
-                s += self.qp.h[a][b] * self.ubar[b];
-            }
-            self.qp.g[a] -= s;
-        }
-        let mut lo = [-<T as ::mpc_runtime::Real>::INFINITY; 1usize];
-        let mut hi = [<T as ::mpc_runtime::Real>::INFINITY; 1usize];
-        lo[0usize] = ::mpc_runtime::Real::max(
-            lo[0usize],
-            <T as ::mpc_runtime::Scalar>::constant(-3.0),
-        );
-        hi[0usize] = ::mpc_runtime::Real::min(
-            hi[0usize],
-            <T as ::mpc_runtime::Scalar>::constant(3.0),
-        );
-        for j in 0..4usize {
-            for i in 0..1usize {
-                self.qp.lb[j * 1usize + i] = lo[i];
-                self.qp.ub[j * 1usize + i] = hi[i];
-            }
-        }
-        for k in 0..30usize {
-            let r = 0usize + k;
-            self.qp.lba[r] = <T as ::mpc_runtime::Scalar>::constant(-0.8)
-                - self.offset[r];
-        }
-        for k in 0..30usize {
-            let r = 30usize + k;
-            self.qp.uba[r] = <T as ::mpc_runtime::Scalar>::constant(0.8)
-                - self.offset[r];
-        }
-        Ok(cost)
-    }
-    /// The QP's point for the nominal moves: the moves and the smallest slacks that
-    /// hold the soft rows (the violations).
-    fn nominal_point(&self) -> [T; 64usize] {
-        let mut z = [<T as ::mpc_runtime::Real>::ZERO; 64usize];
-        z[..4usize].copy_from_slice(&self.ubar);
-        for r in 0..60usize {
-            let mut v = <T as ::mpc_runtime::Real>::ZERO;
-            for c in 0..4usize {
-                v += self.qp.a[r][c] * self.ubar[c];
-            }
-            let s = if ::mpc_runtime::Real::is_finite(self.qp.uba[r]) {
-                v - self.qp.uba[r]
-            } else {
-                self.qp.lba[r] - v
-            };
-            z[4usize + r] = ::mpc_runtime::Real::max(
-                s,
-                <T as ::mpc_runtime::Real>::ZERO,
-            );
-        }
-        z
-    }
-    /// The scaled KKT residual of the current linearisation's point (`nominal_point`)
-    /// with the multipliers `y_bounds`, `y_rows` (convention `Hz + g + y_b + A'y_r
-    /// = 0`): stationarity and complementarity over `max(1, |grad|)`, and the
-    /// violation of the increment rows. The QP models the objective exactly to first
-    /// order, so this is the problem's own KKT residual.
-    #[allow(clippy::all)]
-    fn kkt_residual(
-        &self,
-        z: &[T; 64usize],
-        y_bounds: &[T; 64usize],
-        y_rows: &[T; 60usize],
-    ) -> T {
-        let hz = self.qp.hessian_times(z);
-        let grad: [T; 64usize] = ::core::array::from_fn(|i| hz[i] + self.qp.g[i]);
-        self.kkt_residual_with(&grad, z, y_bounds, y_rows)
-    }
-    /// [`Self::kkt_residual`] with the objective's gradient `grad` at `z` given.
-    #[allow(clippy::all)]
-    fn kkt_residual_with(
-        &self,
-        grad: &[T; 64usize],
-        z: &[T; 64usize],
-        y_bounds: &[T; 64usize],
-        y_rows: &[T; 60usize],
-    ) -> T {
-        let mut grad_norm = <T as ::mpc_runtime::Real>::ONE;
-        let mut stat = <T as ::mpc_runtime::Real>::ZERO;
-        let mut compl = <T as ::mpc_runtime::Real>::ZERO;
-        let mut primal = <T as ::mpc_runtime::Real>::ZERO;
-        let mut residual: [T; 64usize] = ::core::array::from_fn(|i| {
-            grad[i] + y_bounds[i]
-        });
-        self.qp.add_rows_transpose_times(y_rows, &mut residual);
-        for i in 0..64usize {
-            let gi = grad[i];
-            grad_norm = ::mpc_runtime::Real::max(
-                grad_norm,
-                ::mpc_runtime::Real::abs(gi),
-            );
-            stat = ::mpc_runtime::Real::max(stat, ::mpc_runtime::Real::abs(residual[i]));
-            let (lb, ub, y) = (self.qp.lb[i], self.qp.ub[i], y_bounds[i]);
-            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(ub)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    y
-                        * ::mpc_runtime::Real::max(
-                            ub - z[i],
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lb)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    -y
-                        * ::mpc_runtime::Real::max(
-                            z[i] - lb,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            primal = ::mpc_runtime::Real::max(
-                primal,
-                ::mpc_runtime::Real::max(lb - z[i], z[i] - ub),
-            );
-        }
-        let values = self.qp.rows_times(z);
-        for r in 0..60usize {
-            let (lo, hi, y, v) = (self.qp.lba[r], self.qp.uba[r], y_rows[r], values[r]);
-            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(hi)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    y
-                        * ::mpc_runtime::Real::max(
-                            hi - v,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lo)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    -y
-                        * ::mpc_runtime::Real::max(
-                            v - lo,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-        }
-        for r in 60usize..60usize {
-            let (lo, hi, v) = (self.qp.lba[r], self.qp.uba[r], values[r]);
-            primal = ::mpc_runtime::Real::max(
-                primal,
-                ::mpc_runtime::Real::max(lo - v, v - hi),
-            );
-        }
-        ::mpc_runtime::Real::max(
-            ::mpc_runtime::Real::max(stat, compl) / grad_norm,
-            primal,
-        )
+        self.solver.qp_at(moves, state, reference, params)
     }
     /// The objective of `moves` from `state`: the cost of the declared problem with
     /// the model simulated, the soft bounds' slacks at their smallest (the
     /// violations), and the penalties summed over their arrays' entries.
-    #[allow(clippy::all, unused_variables, unused_mut)]
     pub fn objective(
         state: &MassSpringDamperState<T>,
         moves: &[[T; 1usize]; 4usize],
         reference: &MassSpringDamperReference<T>,
         params: &MassSpringDamperParams<T>,
     ) -> T {
-        Self::predict(state, moves, reference, params).0
-    }
-    /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
-    /// that `objective` alone stores none).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    #[inline(always)]
-    fn predict(
-        state: &MassSpringDamperState<T>,
-        moves: &[[T; 1usize]; 4usize],
-        reference: &MassSpringDamperReference<T>,
-        params: &MassSpringDamperParams<T>,
-    ) -> (T, [[T; 2usize]; 30usize]) {
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut x = state.to_array();
-        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 30usize];
-        for k in 0..30usize {
-            x = MassSpringDamper::step(&x, &moves[k.min(3usize)], &p);
-            states[k] = x;
-            let obs = MassSpringDamper::observed(&x, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(50.0) * e * e;
-            let v = <T as ::mpc_runtime::Scalar>::constant(-0.8) - obs[1usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(200.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(2.0) * v * v;
-            }
-            let v = obs[1usize] - <T as ::mpc_runtime::Scalar>::constant(0.8);
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(200.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(2.0) * v * v;
-            }
-            if k + 1 == 30usize {
-                let e = obs[0usize] - reference.track[k][0usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
-                let e = obs[1usize] - reference.track[k][1usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
-            }
-        }
-        for j in 0..4usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
-        }
-        (cost, states)
+        <MassSpringDamperKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            1usize,
+            4usize,
+            64usize,
+            60usize,
+        >>::predict(moves, state, reference, params)
+            .0
     }
     /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
     /// where the objective is differentiable (a soft bound exactly at its limit takes
     /// the side without its slack), by the adjoint: one pass simulating `moves` with
     /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
     /// gradient back. Overwrites the controller's linearisation (not its moves).
-    #[allow(clippy::all, unused_variables, unused_mut)]
     pub fn objective_gradient(
         &mut self,
         state: &MassSpringDamperState<T>,
@@ -6694,339 +6731,42 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
         reference: &MassSpringDamperReference<T>,
         params: &MassSpringDamperParams<T>,
     ) -> Result<[T; 4usize], ::mpc_runtime::mpc::SolveError> {
-        Self::check(state, reference, params)?;
-        self.value_and_gradient(state, moves, reference, params).map(|(_, g)| g)
-    }
-    /// [`Self::objective`] and [`Self::objective_gradient`] in one pass (the
-    /// arguments checked by the caller).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    fn value_and_gradient(
-        &mut self,
-        state: &MassSpringDamperState<T>,
-        moves: &[[T; 1usize]; 4usize],
-        reference: &MassSpringDamperReference<T>,
-        params: &MassSpringDamperParams<T>,
-    ) -> Result<(T, [T; 4usize]), ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
-        };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..30usize {
-            let (next, jac) = MassSpringDamper::linearize(
-                &self.xbar[k],
-                &moves[k.min(3usize)],
-                &p,
-            );
-            self.jac[k] = jac;
-            let (obs, obs_jac) = MassSpringDamper::observe(&next, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(50.0) * e * e;
-            let v = <T as ::mpc_runtime::Scalar>::constant(-0.8) - obs[1usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(200.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(2.0) * v * v;
-            }
-            let v = obs[1usize] - <T as ::mpc_runtime::Scalar>::constant(0.8);
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(200.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(2.0) * v * v;
-            }
-            if k + 1 == 30usize {
-                let e = obs[0usize] - reference.track[k][0usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
-                let e = obs[1usize] - reference.track[k][1usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
-            }
-            finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
-                & finite(&obs_jac);
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            self.xbar[k + 1] = next;
-        }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
-        let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
-        for k in (0..30usize).rev() {
-            let obs = &self.obs[k];
-            let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
-            dy[0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(100.0)
-                    * (obs[0usize] - reference.track[k][0usize]);
-            let v = <T as ::mpc_runtime::Scalar>::constant(-0.8) - obs[1usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                dy[1usize]
-                    += -<T as ::mpc_runtime::Real>::ONE
-                        * (<T as ::mpc_runtime::Scalar>::constant(200.0)
-                            + <T as ::mpc_runtime::Scalar>::constant(4.0) * v);
-            }
-            let v = obs[1usize] - <T as ::mpc_runtime::Scalar>::constant(0.8);
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                dy[1usize]
-                    += <T as ::mpc_runtime::Real>::ONE
-                        * (<T as ::mpc_runtime::Scalar>::constant(200.0)
-                            + <T as ::mpc_runtime::Scalar>::constant(4.0) * v);
-            }
-            if k + 1 == 30usize {
-                dy[0usize]
-                    += <T as ::mpc_runtime::Scalar>::constant(200.0)
-                        * (obs[0usize] - reference.track[k][0usize]);
-                dy[1usize]
-                    += <T as ::mpc_runtime::Scalar>::constant(20.0)
-                        * (obs[1usize] - reference.track[k][1usize]);
-            }
-            let c: [[T; 2usize]; 2usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                ],
-            ];
-            for o in 0..2usize {
-                for i in 0..2usize {
-                    lambda[i] += dy[o] * c[o][i];
-                }
-            }
-            let b: [[T; 1usize]; 2usize] = [
-                [<T as ::mpc_runtime::Scalar>::constant(0.0012324583333333332)],
-                [<T as ::mpc_runtime::Scalar>::constant(0.04893153333333333)],
-            ];
-            let m = k.min(3usize);
-            for i in 0..1usize {
-                for r in 0..2usize {
-                    grad[m * 1usize + i] += b[r][i] * lambda[r];
-                }
-            }
-            let a: [[T; 2usize]; 2usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.9950701666666667),
-                    <T as ::mpc_runtime::Scalar>::constant(0.04893153333333333),
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(-0.19572613333333333),
-                    <T as ::mpc_runtime::Scalar>::constant(0.9559249400000001),
-                ],
-            ];
-            lambda = ::core::array::from_fn(|i| {
-                let mut s = <T as ::mpc_runtime::Real>::ZERO;
-                for r in 0..2usize {
-                    s += a[r][i] * lambda[r];
-                }
-                s
-            });
-        }
-        for j in 0..4usize {
-            let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            grad[j * 1usize + 0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.02)
-                    * (moves[j][0usize] - uref[0usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1)
-                        * (moves[j][0usize] - previous);
-            if j > 0 {
-                grad[(j - 1) * 1usize + 0usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.1)
-                        * (moves[j][0usize] - previous);
-            }
-        }
-        for j in 0..4usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
-        }
-        if !finite(&grad) {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        Ok((cost, grad))
+        <MassSpringDamperKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            1usize,
+            4usize,
+            64usize,
+            60usize,
+        >>::check(state, reference, params)?;
+        let (_, grad) = <MassSpringDamperKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            1usize,
+            4usize,
+            64usize,
+            60usize,
+        >>::value_and_gradient(
+            &mut self.solver.kernels,
+            moves,
+            state,
+            reference,
+            params,
+        )?;
+        Ok(::core::array::from_fn(|c| grad[c / 1usize][c % 1usize]))
     }
     ///Solves one step: solves the QP of the linear model exactly. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    #[allow(clippy::all, unused_variables, unused_mut)]
     pub fn solve(
         &mut self,
         state: &MassSpringDamperState<T>,
         reference: &MassSpringDamperReference<T>,
         params: &MassSpringDamperParams<T>,
     ) -> Result<MassSpringDamperStep<T>, ::mpc_runtime::mpc::SolveError> {
-        use ::mpc_runtime::mpc::SolveError;
-        Self::check(state, reference, params)?;
-        let warm = self.solver.warm_start();
-        self.ubar.copy_from_slice(self.start.as_flattened());
-        let mut merit = self.linearize_at(state, reference, params)?;
-        let mut operations = MassSpringDamper::GENERATED_OPERATIONS;
-        let to_moves = |u: &[T; 4usize]| -> [[T; 1usize]; 4usize] {
-            ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * 1usize + i]))
-        };
-        let mut iterations = 0;
-        let mut qp_iterations = 0;
-        let mut qp_operations = 0;
-        let mut step_length = <T as ::mpc_runtime::Real>::ONE;
-        let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
-        let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
-        let mut converged = false;
-        loop {
-            if false && iterations > 0 {
-                let z0 = self.nominal_point();
-                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                if kkt <= <T as ::mpc_runtime::Scalar>::constant(0.0) {
-                    converged = true;
-                    break;
-                }
-            }
-            if iterations == 1usize {
-                break;
-            }
-            let solution = *self
-                .solver
-                .solve_factored(
-                    &self.qp,
-                    &self.factor,
-                    ::mpc_runtime::qp::Start::Previous,
-                );
-            qp_operations += self.solver.operations();
-            qp_iterations += solution.iterations;
-            if let Some(e) = SolveError::from_qp(solution.status) {
-                if iterations == 0 {
-                    return Err(e);
-                }
-                break;
-            }
-            let qp_converged = solution.status == ::mpc_runtime::qp::QpStatus::Solved;
-            max_row_violation = solution.max_row_violation;
-            self.z = solution.z;
-            self.y_bounds = solution.y_bounds;
-            self.y_rows = solution.y_rows;
-            let qp_objective = solution.objective;
-            iterations += 1;
-            if !false {
-                let z0 = self.nominal_point();
-                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                for c in 0..4usize {
-                    self.ubar[c] = self.z[c];
-                }
-                converged = qp_converged;
-                break;
-            }
-            let z0 = self.nominal_point();
-            let predicted = self.qp.objective(&z0) - qp_objective;
-            let small = T::from_f64(1e-12)
-                * (<T as ::mpc_runtime::Real>::ONE + ::mpc_runtime::Real::abs(merit));
-            let start = self.ubar;
-            let enough = |trial_merit: T, alpha: T| {
-                trial_merit <= merit - T::from_f64(1e-4) * alpha * predicted
-                    || predicted <= small
-            };
-            let mut alpha = <T as ::mpc_runtime::Real>::ONE;
-            let mut trial: [T; 4usize] = ::core::array::from_fn(|c| self.z[c]);
-            self.ubar = trial;
-            let full = self.linearize_at(state, reference, params);
-            operations += MassSpringDamper::GENERATED_OPERATIONS;
-            let mut trial_merit = full.unwrap_or(<T as ::mpc_runtime::Real>::INFINITY);
-            let mut linearised = full.is_ok();
-            if !enough(trial_merit, alpha) {
-                linearised = false;
-                for _ in 1..30 {
-                    alpha = alpha * T::from_f64(0.5);
-                    for c in 0..4usize {
-                        trial[c] = start[c] + alpha * (self.z[c] - start[c]);
-                    }
-                    trial_merit = Self::objective(
-                        state,
-                        &to_moves(&trial),
-                        reference,
-                        params,
-                    );
-                    operations += MassSpringDamper::OBJECTIVE_OPERATIONS;
-                    if enough(trial_merit, alpha) {
-                        break;
-                    }
-                }
-            }
-            step_length = alpha;
-            self.ubar = trial;
-            merit = trial_merit;
-            if !linearised {
-                operations += MassSpringDamper::GENERATED_OPERATIONS;
-                if self.linearize_at(state, reference, params).is_err() {
-                    self.solver.restore_warm_start(&warm);
-                    return Err(SolveError::ModelNonFinite);
-                }
-            }
-        }
-        let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
-        {
-            let p = params.scalars();
-            for j in 0..4usize {
-                for i in 0..1usize {
-                    let v = j * 1usize + i;
-                    let (mut lo, mut hi) = (self.qp.lb[v], self.qp.ub[v]);
-                    self.moves[j][i] = ::mpc_runtime::Real::min(
-                        ::mpc_runtime::Real::max(self.ubar[v], lo),
-                        hi,
-                    );
-                    bound_projection = ::mpc_runtime::Real::max(
-                        bound_projection,
-                        ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
-                    );
-                }
-            }
-        }
-        let projected = bound_projection != <T as ::mpc_runtime::Real>::ZERO || !false;
-        let mut states: [MassSpringDamperState<T>; 30usize] = ::core::array::from_fn(|k| MassSpringDamperState::from_array(
-            self.xbar[k + 1],
-        ));
-        let mut objective = merit;
-        if projected {
-            operations += MassSpringDamper::OBJECTIVE_OPERATIONS;
-            let (value, predicted) = Self::predict(
-                state,
-                &self.moves,
-                reference,
-                params,
-            );
-            objective = value;
-            states = predicted.map(MassSpringDamperState::from_array);
-        }
-        let slacks: [T; 60usize] = if false {
-            let z0 = self.nominal_point();
-            ::core::array::from_fn(|s| z0[4usize + s])
-        } else {
-            ::core::array::from_fn(|s| self.z[4usize + s])
-        };
-        self.start = self.moves;
-        ::mpc_runtime::mpc::WarmStart::Shift.apply(&mut self.start);
-        let status = if converged {
-            ::mpc_runtime::mpc::Status::Converged
-        } else {
-            ::mpc_runtime::mpc::Status::MaxIterations
-        };
-        Ok(MassSpringDamperStep {
-            input: MassSpringDamperInput::from_array(self.moves[0]),
-            moves: self.moves.map(MassSpringDamperInput::from_array),
-            states,
-            slacks,
-            objective,
-            iterations,
-            qp_iterations,
-            kkt_residual: kkt,
-            step_length,
-            status,
-            max_row_violation,
-            bound_projection,
-            operations: operations + qp_operations,
-        })
+        self.solver
+            .solve_once(::mpc_runtime::mpc::WarmStart::Shift, state, reference, params)
+            .map(::mpc_runtime::__private::step)
     }
 }
 #[allow(clippy::identity_op)]
@@ -7093,9 +6833,12 @@ for MassSpringDamper<T> {
         if moves.len() != 4usize {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
-        self.start = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
-            moves[j * 1usize + i]
-        }));
+        self.solver
+            .set_start(
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    moves[j * 1usize + i]
+                })),
+            );
         Ok(())
     }
     fn reset(&mut self) {

@@ -7,20 +7,16 @@
 ///The controller's workspace: its QP (6 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`ObstacleUnicycle::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct ObstacleUnicycle<T = f64> {
-    qp: ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
-    solver: ::mpc_runtime::qp::DenseQpSolver<T, 6usize, 0usize>,
-    moves: [[T; 2usize]; 3usize],
-    start: [[T; 2usize]; 3usize],
-    ubar: [T; 6usize],
-    xbar: [[T; 3usize]; 16usize],
-    jac: [[T; 6usize]; 15usize],
-    obs: [[T; 2usize]; 15usize],
-    obs_jac: [[T; 0usize]; 15usize],
-    pen0_h: [[T; 3usize]; 15usize],
-    pen0_g: [[T; 2usize]; 15usize],
-    z: [T; 6usize],
-    y_bounds: [T; 6usize],
-    y_rows: [T; 0usize],
+    solver: ::mpc_runtime::__private::Solver<
+        T,
+        ObstacleUnicycleKernels<T>,
+        ::mpc_runtime::qp::DenseQpSolver<T, 6usize, 0usize>,
+        2usize,
+        3usize,
+        6usize,
+        6usize,
+        0usize,
+    >,
 }
 ///The states of [`ObstacleUnicycle`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -47,6 +43,14 @@ impl<S: Copy> ObstacleUnicycleState<S> {
         }
     }
 }
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize> for ObstacleUnicycleState<S> {
+    fn to_array(&self) -> [S; 3usize] {
+        ObstacleUnicycleState::to_array(self)
+    }
+    fn from_array(values: [S; 3usize]) -> Self {
+        ObstacleUnicycleState::from_array(values)
+    }
+}
 ///The inputs of [`ObstacleUnicycle`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ObstacleUnicycleInput<S = f64> {
@@ -67,6 +71,14 @@ impl<S: Copy> ObstacleUnicycleInput<S> {
             v: values[0usize],
             w: values[1usize],
         }
+    }
+}
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for ObstacleUnicycleInput<S> {
+    fn to_array(&self) -> [S; 2usize] {
+        ObstacleUnicycleInput::to_array(self)
+    }
+    fn from_array(values: [S; 2usize]) -> Self {
+        ObstacleUnicycleInput::from_array(values)
     }
 }
 ///One entry of [`ObstacleUnicycle`]'s run-time array `obstacles`.
@@ -92,6 +104,15 @@ impl<S: Copy> ObstacleUnicycleObstaclesEntry<S> {
             oy: values[1usize],
             radius: values[2usize],
         }
+    }
+}
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize>
+for ObstacleUnicycleObstaclesEntry<S> {
+    fn to_array(&self) -> [S; 3usize] {
+        ObstacleUnicycleObstaclesEntry::to_array(self)
+    }
+    fn from_array(values: [S; 3usize]) -> Self {
+        ObstacleUnicycleObstaclesEntry::from_array(values)
     }
 }
 ///The run-time parameters of [`ObstacleUnicycle`], given at each solve.
@@ -709,91 +730,42 @@ impl<T> ::mpc_runtime::mpc::Model for ObstacleUnicycle<T> {
         }
     }
 }
-impl ObstacleUnicycle {
-    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-    pub fn new() -> Self {
-        Self::default()
-    }
-    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing), counted in the macro (a penalty over an array for
-    /// one entry).
-    pub const GENERATED_OPERATIONS: usize = 7007usize;
-    /// Arithmetic operations of one adjoint gradient with the objective (the
-    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
-    pub const GRADIENT_OPERATIONS: usize = 3453usize;
-    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
-    pub const OBJECTIVE_OPERATIONS: usize = 1281usize;
-    /// Whether the condensing code is unrolled over the stages (else a loop).
-    pub const UNROLLED: bool = true;
+///The kernels of [`ObstacleUnicycle`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct ObstacleUnicycleKernels<T> {
+    xbar: [[T; 3usize]; 16usize],
+    jac: [[T; 6usize]; 15usize],
+    obs: [[T; 2usize]; 15usize],
+    obs_jac: [[T; 0usize]; 15usize],
+    pen0_h: [[T; 3usize]; 15usize],
+    pen0_g: [[T; 2usize]; 15usize],
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for ObstacleUnicycle<T> {
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+for ObstacleUnicycleKernels<T> {
     fn default() -> Self {
-        let mut c = Self {
-            qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
-            solver: ::core::default::Default::default(),
-            moves: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize],
-            start: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize],
-            ubar: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
+        Self {
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
             jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
             obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
             obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
             pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
             pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-            z: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
-            y_bounds: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
-            y_rows: [<T as ::mpc_runtime::Real>::ZERO; 0usize],
-        };
-        c.init();
-        c
+        }
     }
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
-    #[allow(clippy::all)]
-    fn init(&mut self) {}
-    /// Forgets the previous solution: the next solve starts cold, from zero moves.
-    pub fn reset(&mut self) {
-        self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize];
-        self.start = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize];
-        self.solver.reset();
-    }
-    ///The moves of the last successful solve.
-    pub fn moves(&self) -> [ObstacleUnicycleInput<T>; 3usize] {
-        self.moves.map(ObstacleUnicycleInput::from_array)
-    }
-    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
-    pub fn start_moves(&self) -> [ObstacleUnicycleInput<T>; 3usize] {
-        self.start.map(ObstacleUnicycleInput::from_array)
-    }
-    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
-    pub fn set_moves(&mut self, moves: &[ObstacleUnicycleInput<T>; 3usize]) {
-        self.start = moves.map(|m| m.to_array());
-    }
-    /// The QP of the last linearisation (the tests compare it with the witness's); after
-    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
-    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize> {
-        &self.qp
-    }
-    /// The QP a solve would build at `moves`: the model linearised and condensed along
-    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
-    /// at the iterate before its answer when it stopped on the gradient alone).
-    /// Changes the linearisation, not the moves or the warm start.
-    pub fn qp_at(
-        &mut self,
-        state: &ObstacleUnicycleState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &ObstacleUnicycleReference<T>,
-        params: &ObstacleUnicycleParams<T>,
-    ) -> Result<
-        &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
-        ::mpc_runtime::mpc::SolveError,
-    > {
-        Self::check(state, reference, params)?;
-        self.ubar.copy_from_slice(moves.as_flattened());
-        self.linearize_at(state, reference, params)?;
-        Ok(&self.qp)
-    }
-    /// `Err` for a non-finite argument.
+#[allow(clippy::all, unused_variables, unused_mut)]
+impl<
+    T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+> ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 6usize, 0usize>
+for ObstacleUnicycleKernels<T> {
+    type State = ObstacleUnicycleState<T>;
+    type Reference = ObstacleUnicycleReference<T>;
+    type Params = ObstacleUnicycleParams<T>;
+    type States = [[T; 3usize]; 15usize];
+    const LINEARIZATION_OPERATIONS: usize = ObstacleUnicycle::GENERATED_OPERATIONS;
+    const GRADIENT_OPERATIONS: usize = ObstacleUnicycle::GRADIENT_OPERATIONS;
+    const OBJECTIVE_OPERATIONS: usize = ObstacleUnicycle::OBJECTIVE_OPERATIONS;
+    fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>) {}
     fn check(
         state: &ObstacleUnicycleState<T>,
         reference: &ObstacleUnicycleReference<T>,
@@ -817,14 +789,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
         }
         Ok(())
     }
-    /// Simulates and linearises the model along the nominal moves `self.ubar`,
-    /// evaluates the penalties, condenses, and sets the QP's bounds; returns the
-    /// objective of the nominal moves, [`Self::objective`]'s sums in its order, from
-    /// the values the linearisation computes anyway (the SQP's line search needs no
-    /// other pass at a point it linearises).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    fn linearize_at(
+    fn linearize(
         &mut self,
+        moves: &[[T; 2usize]; 3usize],
         state: &ObstacleUnicycleState<T>,
         reference: &ObstacleUnicycleReference<T>,
         params: &ObstacleUnicycleParams<T>,
@@ -839,8 +806,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
         let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..15usize {
-            let m = k.min(2usize);
-            let u: [T; 2usize] = ::core::array::from_fn(|i| self.ubar[m * 2usize + i]);
+            let u = moves[k.min(2usize)];
             let (next, jac) = ObstacleUnicycle::linearize(&self.xbar[k], &u, &p);
             finite_model = finite_model & finite(&jac);
             self.jac[k] = jac;
@@ -851,7 +817,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
             cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
-            if k + 1 == 15usize {}
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             let mut h = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
@@ -876,9 +841,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
             self.pen0_g[k] = g;
             self.xbar[k + 1] = next;
         }
-        let moves: [[T; 2usize]; 3usize] = ::core::array::from_fn(|j| ::core::array::from_fn(|
-            i|
-        self.ubar[j * 2usize + i]));
         for j in 0..3usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
@@ -898,13 +860,23 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
         if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
+        Ok(cost)
+    }
+    fn condense(
+        &mut self,
+        qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &ObstacleUnicycleReference<T>,
+    ) {
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
         {
-            let c0: T = self.ubar[0usize];
-            let c1: T = self.ubar[1usize];
-            let c2: T = self.ubar[2usize];
-            let c3: T = self.ubar[3usize];
-            let c4: T = self.ubar[4usize];
-            let c5: T = self.ubar[5usize];
+            let c0: T = moves[0usize][0usize];
+            let c1: T = moves[0usize][1usize];
+            let c2: T = moves[1usize][0usize];
+            let c3: T = moves[1usize][1usize];
+            let c4: T = moves[2usize][0usize];
+            let c5: T = moves[2usize][1usize];
             let c6: T = uref[0usize];
             let c7: T = uref[1usize];
             let c8: T = uprev[0usize];
@@ -4871,280 +4843,91 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
             let c4257: T = c4115 + c4256;
             let c4258: T = c3982 * c4151;
             let c4259: T = c4257 + c4258;
-            self.qp.h[0usize][0usize] = c4159;
-            self.qp.h[1usize][0usize] = c4167;
-            self.qp.h[0usize][1usize] = c4167;
-            self.qp.h[1usize][1usize] = c4171;
-            self.qp.h[2usize][0usize] = c4179;
-            self.qp.h[0usize][2usize] = c4179;
-            self.qp.h[2usize][1usize] = c4183;
-            self.qp.h[1usize][2usize] = c4183;
-            self.qp.h[2usize][2usize] = c4187;
-            self.qp.h[3usize][0usize] = c4195;
-            self.qp.h[0usize][3usize] = c4195;
-            self.qp.h[3usize][1usize] = c4199;
-            self.qp.h[1usize][3usize] = c4199;
-            self.qp.h[3usize][2usize] = c4203;
-            self.qp.h[2usize][3usize] = c4203;
-            self.qp.h[3usize][3usize] = c4207;
-            self.qp.h[4usize][0usize] = c4215;
-            self.qp.h[0usize][4usize] = c4215;
-            self.qp.h[4usize][1usize] = c4219;
-            self.qp.h[1usize][4usize] = c4219;
-            self.qp.h[4usize][2usize] = c4223;
-            self.qp.h[2usize][4usize] = c4223;
-            self.qp.h[4usize][3usize] = c4227;
-            self.qp.h[3usize][4usize] = c4227;
-            self.qp.h[4usize][4usize] = c4231;
-            self.qp.h[5usize][0usize] = c4239;
-            self.qp.h[0usize][5usize] = c4239;
-            self.qp.h[5usize][1usize] = c4243;
-            self.qp.h[1usize][5usize] = c4243;
-            self.qp.h[5usize][2usize] = c4247;
-            self.qp.h[2usize][5usize] = c4247;
-            self.qp.h[5usize][3usize] = c4251;
-            self.qp.h[3usize][5usize] = c4251;
-            self.qp.h[5usize][4usize] = c4255;
-            self.qp.h[4usize][5usize] = c4255;
-            self.qp.h[5usize][5usize] = c4259;
-            self.qp.g[0usize] = c4155;
-            self.qp.g[1usize] = c4163;
-            self.qp.g[2usize] = c4175;
-            self.qp.g[3usize] = c4191;
-            self.qp.g[4usize] = c4211;
-            self.qp.g[5usize] = c4235;
+            qp.h[0usize][0usize] = c4159;
+            qp.h[1usize][0usize] = c4167;
+            qp.h[0usize][1usize] = c4167;
+            qp.h[1usize][1usize] = c4171;
+            qp.h[2usize][0usize] = c4179;
+            qp.h[0usize][2usize] = c4179;
+            qp.h[2usize][1usize] = c4183;
+            qp.h[1usize][2usize] = c4183;
+            qp.h[2usize][2usize] = c4187;
+            qp.h[3usize][0usize] = c4195;
+            qp.h[0usize][3usize] = c4195;
+            qp.h[3usize][1usize] = c4199;
+            qp.h[1usize][3usize] = c4199;
+            qp.h[3usize][2usize] = c4203;
+            qp.h[2usize][3usize] = c4203;
+            qp.h[3usize][3usize] = c4207;
+            qp.h[4usize][0usize] = c4215;
+            qp.h[0usize][4usize] = c4215;
+            qp.h[4usize][1usize] = c4219;
+            qp.h[1usize][4usize] = c4219;
+            qp.h[4usize][2usize] = c4223;
+            qp.h[2usize][4usize] = c4223;
+            qp.h[4usize][3usize] = c4227;
+            qp.h[3usize][4usize] = c4227;
+            qp.h[4usize][4usize] = c4231;
+            qp.h[5usize][0usize] = c4239;
+            qp.h[0usize][5usize] = c4239;
+            qp.h[5usize][1usize] = c4243;
+            qp.h[1usize][5usize] = c4243;
+            qp.h[5usize][2usize] = c4247;
+            qp.h[2usize][5usize] = c4247;
+            qp.h[5usize][3usize] = c4251;
+            qp.h[3usize][5usize] = c4251;
+            qp.h[5usize][4usize] = c4255;
+            qp.h[4usize][5usize] = c4255;
+            qp.h[5usize][5usize] = c4259;
+            qp.g[0usize] = c4155;
+            qp.g[1usize] = c4163;
+            qp.g[2usize] = c4175;
+            qp.g[3usize] = c4191;
+            qp.g[4usize] = c4211;
+            qp.g[5usize] = c4235;
         }
-        for a in 0..6usize {
-            let mut s = <T as ::mpc_runtime::Real>::ZERO;
-            for b in 0..6usize {
-                s += self.qp.h[a][b] * self.ubar[b];
-            }
-            self.qp.g[a] -= s;
-        }
-        let mut lo = [-<T as ::mpc_runtime::Real>::INFINITY; 2usize];
-        let mut hi = [<T as ::mpc_runtime::Real>::INFINITY; 2usize];
-        lo[0usize] = ::mpc_runtime::Real::max(
-            lo[0usize],
+    }
+    fn bounds(
+        &self,
+        qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+        reference: &ObstacleUnicycleReference<T>,
+        params: &ObstacleUnicycleParams<T>,
+    ) {
+        let p = params.scalars();
+        let uprev = reference.previous_input.to_array();
+        let lo: [T; 2usize] = [
             <T as ::mpc_runtime::Scalar>::constant(0.0),
-        );
-        hi[0usize] = ::mpc_runtime::Real::min(
-            hi[0usize],
-            <T as ::mpc_runtime::Scalar>::constant(1.0),
-        );
-        lo[1usize] = ::mpc_runtime::Real::max(
-            lo[1usize],
             <T as ::mpc_runtime::Scalar>::constant(-1.5),
-        );
-        hi[1usize] = ::mpc_runtime::Real::min(
-            hi[1usize],
+        ];
+        let hi: [T; 2usize] = [
+            <T as ::mpc_runtime::Scalar>::constant(1.0),
             <T as ::mpc_runtime::Scalar>::constant(1.5),
-        );
+        ];
         for j in 0..3usize {
             for i in 0..2usize {
-                self.qp.lb[j * 2usize + i] = lo[i];
-                self.qp.ub[j * 2usize + i] = hi[i];
+                qp.lb[j * 2usize + i] = lo[i];
+                qp.ub[j * 2usize + i] = hi[i];
             }
         }
-        Ok(cost)
     }
-    /// The QP's point for the nominal moves: the moves and the smallest slacks that
-    /// hold the soft rows (the violations).
-    fn nominal_point(&self) -> [T; 6usize] {
-        let mut z = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
-        z[..6usize].copy_from_slice(&self.ubar);
-        z
-    }
-    /// The scaled KKT residual of the current linearisation's point (`nominal_point`)
-    /// with the multipliers `y_bounds`, `y_rows` (convention `Hz + g + y_b + A'y_r
-    /// = 0`): stationarity and complementarity over `max(1, |grad|)`, and the
-    /// violation of the increment rows. The QP models the objective exactly to first
-    /// order, so this is the problem's own KKT residual.
-    #[allow(clippy::all)]
-    fn kkt_residual(
-        &self,
-        z: &[T; 6usize],
-        y_bounds: &[T; 6usize],
-        y_rows: &[T; 0usize],
-    ) -> T {
-        let hz = self.qp.hessian_times(z);
-        let grad: [T; 6usize] = ::core::array::from_fn(|i| hz[i] + self.qp.g[i]);
-        self.kkt_residual_with(&grad, z, y_bounds, y_rows)
-    }
-    /// [`Self::kkt_residual`] with the objective's gradient `grad` at `z` given.
-    #[allow(clippy::all)]
-    fn kkt_residual_with(
-        &self,
-        grad: &[T; 6usize],
-        z: &[T; 6usize],
-        y_bounds: &[T; 6usize],
-        y_rows: &[T; 0usize],
-    ) -> T {
-        let mut grad_norm = <T as ::mpc_runtime::Real>::ONE;
-        let mut stat = <T as ::mpc_runtime::Real>::ZERO;
-        let mut compl = <T as ::mpc_runtime::Real>::ZERO;
-        let mut primal = <T as ::mpc_runtime::Real>::ZERO;
-        let mut residual: [T; 6usize] = ::core::array::from_fn(|i| {
-            grad[i] + y_bounds[i]
-        });
-        self.qp.add_rows_transpose_times(y_rows, &mut residual);
-        for i in 0..6usize {
-            let gi = grad[i];
-            grad_norm = ::mpc_runtime::Real::max(
-                grad_norm,
-                ::mpc_runtime::Real::abs(gi),
-            );
-            stat = ::mpc_runtime::Real::max(stat, ::mpc_runtime::Real::abs(residual[i]));
-            let (lb, ub, y) = (self.qp.lb[i], self.qp.ub[i], y_bounds[i]);
-            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(ub)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    y
-                        * ::mpc_runtime::Real::max(
-                            ub - z[i],
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lb)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    -y
-                        * ::mpc_runtime::Real::max(
-                            z[i] - lb,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            primal = ::mpc_runtime::Real::max(
-                primal,
-                ::mpc_runtime::Real::max(lb - z[i], z[i] - ub),
-            );
-        }
-        let values = self.qp.rows_times(z);
-        for r in 0..0usize {
-            let (lo, hi, y, v) = (self.qp.lba[r], self.qp.uba[r], y_rows[r], values[r]);
-            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(hi)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    y
-                        * ::mpc_runtime::Real::max(
-                            hi - v,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lo)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    -y
-                        * ::mpc_runtime::Real::max(
-                            v - lo,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-        }
-        for r in 0usize..0usize {
-            let (lo, hi, v) = (self.qp.lba[r], self.qp.uba[r], values[r]);
-            primal = ::mpc_runtime::Real::max(
-                primal,
-                ::mpc_runtime::Real::max(lo - v, v - hi),
-            );
-        }
-        ::mpc_runtime::Real::max(
-            ::mpc_runtime::Real::max(stat, compl) / grad_norm,
-            primal,
-        )
-    }
-    /// The objective of `moves` from `state`: the cost of the declared problem with
-    /// the model simulated, the soft bounds' slacks at their smallest (the
-    /// violations), and the penalties summed over their arrays' entries.
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    pub fn objective(
-        state: &ObstacleUnicycleState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &ObstacleUnicycleReference<T>,
-        params: &ObstacleUnicycleParams<T>,
-    ) -> T {
-        Self::predict(state, moves, reference, params).0
-    }
-    /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
-    /// that `objective` alone stores none).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    #[inline(always)]
-    fn predict(
-        state: &ObstacleUnicycleState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &ObstacleUnicycleReference<T>,
-        params: &ObstacleUnicycleParams<T>,
-    ) -> (T, [[T; 3usize]; 15usize]) {
+    fn increment_limits(params: &ObstacleUnicycleParams<T>) -> [(T, T); 2usize] {
         let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut x = state.to_array();
-        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
-        for k in 0..15usize {
-            x = ObstacleUnicycle::step(&x, &moves[k.min(2usize)], &p);
-            states[k] = x;
-            let obs = ObstacleUnicycle::observed(&x, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
-            if k + 1 == 15usize {}
-            for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
-                cost += ObstacleUnicycle::penalty0_value(&x, &p, &e);
-            }
-        }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
-        }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
-        }
-        (cost, states)
+        let (lo, hi): ([T; 2usize], [T; 2usize]) = (
+            [
+                -<T as ::mpc_runtime::Real>::INFINITY,
+                -<T as ::mpc_runtime::Real>::INFINITY,
+            ],
+            [<T as ::mpc_runtime::Real>::INFINITY, <T as ::mpc_runtime::Real>::INFINITY],
+        );
+        ::core::array::from_fn(|i| (lo[i], hi[i]))
     }
-    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
-    /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack), by the adjoint: one pass simulating `moves` with
-    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
-    /// gradient back. Overwrites the controller's linearisation (not its moves).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    pub fn objective_gradient(
-        &mut self,
-        state: &ObstacleUnicycleState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &ObstacleUnicycleReference<T>,
-        params: &ObstacleUnicycleParams<T>,
-    ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
-        Self::check(state, reference, params)?;
-        self.value_and_gradient(state, moves, reference, params).map(|(_, g)| g)
-    }
-    /// [`Self::objective`] and [`Self::objective_gradient`] in one pass (the
-    /// arguments checked by the caller).
-    #[allow(clippy::all, unused_variables, unused_mut)]
     fn value_and_gradient(
         &mut self,
-        state: &ObstacleUnicycleState<T>,
         moves: &[[T; 2usize]; 3usize],
+        state: &ObstacleUnicycleState<T>,
         reference: &ObstacleUnicycleReference<T>,
         params: &ObstacleUnicycleParams<T>,
-    ) -> Result<(T, [T; 6usize]), ::mpc_runtime::mpc::SolveError> {
+    ) -> Result<(T, [[T; 2usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
         let finite = |v: &[T]| {
             v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
         };
@@ -5166,7 +4949,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
             cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
-            if k + 1 == 15usize {}
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
             self.obs[k] = obs;
@@ -5197,7 +4979,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
             dy[1usize]
                 += <T as ::mpc_runtime::Scalar>::constant(10.0)
                     * (obs[1usize] - reference.track[k][1usize]);
-            if k + 1 == 15usize {}
             let c: [[T; 3usize]; 2usize] = [
                 [
                     <T as ::mpc_runtime::Scalar>::constant(1.0),
@@ -5302,234 +5083,199 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
-        Ok((cost, grad))
+        Ok((
+            cost,
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i])),
+        ))
+    }
+    #[inline(always)]
+    fn predict(
+        moves: &[[T; 2usize]; 3usize],
+        state: &ObstacleUnicycleState<T>,
+        reference: &ObstacleUnicycleReference<T>,
+        params: &ObstacleUnicycleParams<T>,
+    ) -> (T, [[T; 3usize]; 15usize]) {
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut x = state.to_array();
+        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
+        for k in 0..15usize {
+            x = ObstacleUnicycle::step(&x, &moves[k.min(2usize)], &p);
+            states[k] = x;
+            let obs = ObstacleUnicycle::observed(&x, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            let e = obs[1usize] - reference.track[k][1usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
+                cost += ObstacleUnicycle::penalty0_value(&x, &p, &e);
+            }
+        }
+        for j in 0..3usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+        }
+        for j in 0..3usize {
+            let e = moves[j][1usize] - uref[1usize];
+            let d = moves[j][1usize]
+                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+        }
+        (cost, states)
+    }
+    fn states(&self) -> [[T; 3usize]; 15usize] {
+        ::core::array::from_fn(|k| self.xbar[k + 1])
+    }
+}
+impl ObstacleUnicycle {
+    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+    /// derivatives, condensing), counted in the macro (a penalty over an array for
+    /// one entry).
+    pub const GENERATED_OPERATIONS: usize = 7007usize;
+    /// Arithmetic operations of one adjoint gradient with the objective (the
+    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+    pub const GRADIENT_OPERATIONS: usize = 3453usize;
+    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+    pub const OBJECTIVE_OPERATIONS: usize = 1281usize;
+    /// Whether the condensing code is unrolled over the stages (else a loop).
+    pub const UNROLLED: bool = true;
+}
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for ObstacleUnicycle<T> {
+    fn default() -> Self {
+        Self {
+            solver: ::mpc_runtime::__private::Solver::new(
+                ObstacleUnicycleKernels::default(),
+            ),
+        }
+    }
+}
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
+    /// Forgets the previous solution: the next solve starts cold, from zero moves.
+    pub fn reset(&mut self) {
+        self.solver.reset();
+    }
+    /// The moves of the last successful solve.
+    pub fn moves(&self) -> [ObstacleUnicycleInput<T>; 3usize] {
+        self.solver.moves().map(ObstacleUnicycleInput::from_array)
+    }
+    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+    pub fn start_moves(&self) -> [ObstacleUnicycleInput<T>; 3usize] {
+        self.solver.start_moves().map(ObstacleUnicycleInput::from_array)
+    }
+    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+    pub fn set_moves(&mut self, moves: &[ObstacleUnicycleInput<T>; 3usize]) {
+        self.solver.set_start(moves.map(|m| m.to_array()));
+    }
+    /// The QP of the last linearisation (the tests compare it with the witness's); after
+    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize> {
+        self.solver.qp()
+    }
+    /// The QP a solve would build at `moves`: the model linearised and condensed along
+    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+    /// at the iterate before its answer when it stopped on the gradient alone).
+    /// Changes the linearisation, not the moves or the warm start.
+    pub fn qp_at(
+        &mut self,
+        state: &ObstacleUnicycleState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &ObstacleUnicycleReference<T>,
+        params: &ObstacleUnicycleParams<T>,
+    ) -> Result<
+        &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+        ::mpc_runtime::mpc::SolveError,
+    > {
+        self.solver.qp_at(moves, state, reference, params)
+    }
+    /// The objective of `moves` from `state`: the cost of the declared problem with
+    /// the model simulated, the soft bounds' slacks at their smallest (the
+    /// violations), and the penalties summed over their arrays' entries.
+    pub fn objective(
+        state: &ObstacleUnicycleState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &ObstacleUnicycleReference<T>,
+        params: &ObstacleUnicycleParams<T>,
+    ) -> T {
+        <ObstacleUnicycleKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            2usize,
+            3usize,
+            6usize,
+            0usize,
+        >>::predict(moves, state, reference, params)
+            .0
+    }
+    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+    /// where the objective is differentiable (a soft bound exactly at its limit takes
+    /// the side without its slack), by the adjoint: one pass simulating `moves` with
+    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+    /// gradient back. Overwrites the controller's linearisation (not its moves).
+    pub fn objective_gradient(
+        &mut self,
+        state: &ObstacleUnicycleState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &ObstacleUnicycleReference<T>,
+        params: &ObstacleUnicycleParams<T>,
+    ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
+        <ObstacleUnicycleKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            2usize,
+            3usize,
+            6usize,
+            0usize,
+        >>::check(state, reference, params)?;
+        let (_, grad) = <ObstacleUnicycleKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            2usize,
+            3usize,
+            6usize,
+            0usize,
+        >>::value_and_gradient(
+            &mut self.solver.kernels,
+            moves,
+            state,
+            reference,
+            params,
+        )?;
+        Ok(::core::array::from_fn(|c| grad[c / 2usize][c % 2usize]))
     }
     ///Solves one step: runs up to 200 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    #[allow(clippy::all, unused_variables, unused_mut)]
     pub fn solve(
         &mut self,
         state: &ObstacleUnicycleState<T>,
         reference: &ObstacleUnicycleReference<T>,
         params: &ObstacleUnicycleParams<T>,
     ) -> Result<ObstacleUnicycleStep<T>, ::mpc_runtime::mpc::SolveError> {
-        use ::mpc_runtime::mpc::SolveError;
-        Self::check(state, reference, params)?;
-        let warm = self.solver.warm_start();
-        self.ubar.copy_from_slice(self.start.as_flattened());
-        let mut merit = self.linearize_at(state, reference, params)?;
-        let mut operations = ObstacleUnicycle::GENERATED_OPERATIONS;
-        let to_moves = |u: &[T; 6usize]| -> [[T; 2usize]; 3usize] {
-            ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * 2usize + i]))
-        };
-        let mut iterations = 0;
-        let mut qp_iterations = 0;
-        let mut qp_operations = 0;
-        let mut step_length = <T as ::mpc_runtime::Real>::ONE;
-        let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
-        let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
-        let mut converged = false;
-        let mut hessian_reused = false;
-        loop {
-            if true && iterations > 0 && !hessian_reused {
-                let z0 = self.nominal_point();
-                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                if kkt <= <T as ::mpc_runtime::Scalar>::constant(0.000000001) {
-                    converged = true;
-                    break;
-                }
-            }
-            if iterations == 200usize {
-                break;
-            }
-            let solution = *self
-                .solver
-                .solve(&self.qp, ::mpc_runtime::qp::Start::Previous);
-            qp_operations += self.solver.operations();
-            qp_iterations += solution.iterations;
-            if let Some(e) = SolveError::from_qp(solution.status) {
-                if iterations == 0 {
-                    return Err(e);
-                }
-                break;
-            }
-            let qp_converged = solution.status == ::mpc_runtime::qp::QpStatus::Solved;
-            max_row_violation = solution.max_row_violation;
-            self.z = solution.z;
-            self.y_bounds = solution.y_bounds;
-            self.y_rows = solution.y_rows;
-            let qp_objective = solution.objective;
-            iterations += 1;
-            if !true {
-                let z0 = self.nominal_point();
-                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                for c in 0..6usize {
-                    self.ubar[c] = self.z[c];
-                }
-                converged = qp_converged;
-                break;
-            }
-            let z0 = self.nominal_point();
-            let predicted = self.qp.objective(&z0) - qp_objective;
-            let small = T::from_f64(1e-12)
-                * (<T as ::mpc_runtime::Real>::ONE + ::mpc_runtime::Real::abs(merit));
-            let start = self.ubar;
-            let enough = |trial_merit: T, alpha: T| {
-                trial_merit <= merit - T::from_f64(1e-4) * alpha * predicted
-                    || predicted <= small
-            };
-            let step_size = (0..6usize)
-                .fold(
-                    <T as ::mpc_runtime::Real>::ZERO,
-                    |m, c| ::mpc_runtime::Real::max(
-                        m,
-                        ::mpc_runtime::Real::abs(self.z[c] - start[c]),
-                    ),
-                );
-            let scale = (0..6usize)
-                .fold(
-                    <T as ::mpc_runtime::Real>::ONE,
-                    |m, c| ::mpc_runtime::Real::max(
-                        m,
-                        ::mpc_runtime::Real::abs(start[c]),
-                    ),
-                );
-            if step_size
-                <= <T as ::mpc_runtime::Scalar>::constant(0.0031622776601683794) * scale
-            {
-                let trial: [T; 6usize] = ::core::array::from_fn(|c| self.z[c]);
-                operations += ObstacleUnicycle::GRADIENT_OPERATIONS;
-                if let Ok((f, grad)) = self
-                    .value_and_gradient(state, &to_moves(&trial), reference, params)
-                {
-                    if enough(f, <T as ::mpc_runtime::Real>::ONE) {
-                        let r = self
-                            .kkt_residual_with(
-                                &grad,
-                                &trial,
-                                &self.y_bounds,
-                                &self.y_rows,
-                            );
-                        if r <= <T as ::mpc_runtime::Scalar>::constant(0.000000001)
-                            || !hessian_reused
-                        {
-                            self.ubar = trial;
-                            merit = f;
-                            step_length = <T as ::mpc_runtime::Real>::ONE;
-                            kkt = r;
-                            if r <= <T as ::mpc_runtime::Scalar>::constant(0.000000001) {
-                                converged = true;
-                                break;
-                            }
-                            let hz = self.qp.hessian_times(&trial);
-                            for c in 0..6usize {
-                                self.qp.g[c] = grad[c] - hz[c];
-                            }
-                            hessian_reused = true;
-                            continue;
-                        }
-                    }
-                }
-            }
-            let mut alpha = <T as ::mpc_runtime::Real>::ONE;
-            let mut trial: [T; 6usize] = ::core::array::from_fn(|c| self.z[c]);
-            self.ubar = trial;
-            let full = self.linearize_at(state, reference, params);
-            operations += ObstacleUnicycle::GENERATED_OPERATIONS;
-            let mut trial_merit = full.unwrap_or(<T as ::mpc_runtime::Real>::INFINITY);
-            let mut linearised = full.is_ok();
-            if !enough(trial_merit, alpha) {
-                linearised = false;
-                for _ in 1..30 {
-                    alpha = alpha * T::from_f64(0.5);
-                    for c in 0..6usize {
-                        trial[c] = start[c] + alpha * (self.z[c] - start[c]);
-                    }
-                    trial_merit = Self::objective(
-                        state,
-                        &to_moves(&trial),
-                        reference,
-                        params,
-                    );
-                    operations += ObstacleUnicycle::OBJECTIVE_OPERATIONS;
-                    if enough(trial_merit, alpha) {
-                        break;
-                    }
-                }
-            }
-            step_length = alpha;
-            self.ubar = trial;
-            merit = trial_merit;
-            if !linearised {
-                operations += ObstacleUnicycle::GENERATED_OPERATIONS;
-                if self.linearize_at(state, reference, params).is_err() {
-                    self.solver.restore_warm_start(&warm);
-                    return Err(SolveError::ModelNonFinite);
-                }
-            }
-            hessian_reused = false;
-        }
-        let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
-        {
-            let p = params.scalars();
-            for j in 0..3usize {
-                for i in 0..2usize {
-                    let v = j * 2usize + i;
-                    let (mut lo, mut hi) = (self.qp.lb[v], self.qp.ub[v]);
-                    self.moves[j][i] = ::mpc_runtime::Real::min(
-                        ::mpc_runtime::Real::max(self.ubar[v], lo),
-                        hi,
-                    );
-                    bound_projection = ::mpc_runtime::Real::max(
-                        bound_projection,
-                        ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
-                    );
-                }
-            }
-        }
-        let projected = bound_projection != <T as ::mpc_runtime::Real>::ZERO || !true;
-        let mut states: [ObstacleUnicycleState<T>; 15usize] = ::core::array::from_fn(|k| ObstacleUnicycleState::from_array(
-            self.xbar[k + 1],
-        ));
-        let mut objective = merit;
-        if projected {
-            operations += ObstacleUnicycle::OBJECTIVE_OPERATIONS;
-            let (value, predicted) = Self::predict(
+        self.solver
+            .solve_sqp(
+                &::mpc_runtime::__private::SqpSettings {
+                    max_iter: 200usize,
+                    tol: 0.000000001f64,
+                    warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                },
                 state,
-                &self.moves,
                 reference,
                 params,
-            );
-            objective = value;
-            states = predicted.map(ObstacleUnicycleState::from_array);
-        }
-        let slacks: [T; 0usize] = if true {
-            let z0 = self.nominal_point();
-            ::core::array::from_fn(|s| z0[6usize + s])
-        } else {
-            ::core::array::from_fn(|s| self.z[6usize + s])
-        };
-        self.start = self.moves;
-        ::mpc_runtime::mpc::WarmStart::Shift.apply(&mut self.start);
-        let status = if converged {
-            ::mpc_runtime::mpc::Status::Converged
-        } else {
-            ::mpc_runtime::mpc::Status::MaxIterations
-        };
-        Ok(ObstacleUnicycleStep {
-            input: ObstacleUnicycleInput::from_array(self.moves[0]),
-            moves: self.moves.map(ObstacleUnicycleInput::from_array),
-            states,
-            slacks,
-            objective,
-            iterations,
-            qp_iterations,
-            kkt_residual: kkt,
-            step_length,
-            status,
-            max_row_violation,
-            bound_projection,
-            operations: operations + qp_operations,
-        })
+            )
+            .map(::mpc_runtime::__private::step)
     }
 }
 #[allow(clippy::identity_op)]
@@ -5608,9 +5354,12 @@ for ObstacleUnicycle<T> {
         if moves.len() != 6usize {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
-        self.start = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
-            moves[j * 2usize + i]
-        }));
+        self.solver
+            .set_start(
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    moves[j * 2usize + i]
+                })),
+            );
         Ok(())
     }
     fn reset(&mut self) {
@@ -5623,24 +5372,16 @@ for ObstacleUnicycle<T> {
 ///The controller's workspace: its QP (6 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`ObstacleUnicycleExact::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct ObstacleUnicycleExact<T = f64> {
-    qp: ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
-    solver: ::mpc_runtime::qp::DenseQpSolver<T, 6usize, 0usize>,
-    moves: [[T; 2usize]; 3usize],
-    start: [[T; 2usize]; 3usize],
-    ubar: [T; 6usize],
-    xbar: [[T; 3usize]; 16usize],
-    jac: [[T; 16usize]; 15usize],
-    obs: [[T; 2usize]; 15usize],
-    obs_jac: [[T; 0usize]; 15usize],
-    pen0_h: [[T; 3usize]; 15usize],
-    pen0_g: [[T; 2usize]; 15usize],
-    sens: [[T; 6usize]; 3usize],
-    hsum: [[T; 6usize]; 6usize],
-    gsum: [T; 6usize],
-    curv: [[T; 21usize]; 3usize],
-    z: [T; 6usize],
-    y_bounds: [T; 6usize],
-    y_rows: [T; 0usize],
+    solver: ::mpc_runtime::__private::Solver<
+        T,
+        ObstacleUnicycleExactKernels<T>,
+        ::mpc_runtime::qp::DenseQpSolver<T, 6usize, 0usize>,
+        2usize,
+        3usize,
+        6usize,
+        6usize,
+        0usize,
+    >,
 }
 ///The states of [`ObstacleUnicycleExact`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -5667,6 +5408,14 @@ impl<S: Copy> ObstacleUnicycleExactState<S> {
         }
     }
 }
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize> for ObstacleUnicycleExactState<S> {
+    fn to_array(&self) -> [S; 3usize] {
+        ObstacleUnicycleExactState::to_array(self)
+    }
+    fn from_array(values: [S; 3usize]) -> Self {
+        ObstacleUnicycleExactState::from_array(values)
+    }
+}
 ///The inputs of [`ObstacleUnicycleExact`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ObstacleUnicycleExactInput<S = f64> {
@@ -5687,6 +5436,14 @@ impl<S: Copy> ObstacleUnicycleExactInput<S> {
             v: values[0usize],
             w: values[1usize],
         }
+    }
+}
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for ObstacleUnicycleExactInput<S> {
+    fn to_array(&self) -> [S; 2usize] {
+        ObstacleUnicycleExactInput::to_array(self)
+    }
+    fn from_array(values: [S; 2usize]) -> Self {
+        ObstacleUnicycleExactInput::from_array(values)
     }
 }
 ///One entry of [`ObstacleUnicycleExact`]'s run-time array `obstacles`.
@@ -5712,6 +5469,15 @@ impl<S: Copy> ObstacleUnicycleExactObstaclesEntry<S> {
             oy: values[1usize],
             radius: values[2usize],
         }
+    }
+}
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize>
+for ObstacleUnicycleExactObstaclesEntry<S> {
+    fn to_array(&self) -> [S; 3usize] {
+        ObstacleUnicycleExactObstaclesEntry::to_array(self)
+    }
+    fn from_array(values: [S; 3usize]) -> Self {
+        ObstacleUnicycleExactObstaclesEntry::from_array(values)
     }
 }
 ///The run-time parameters of [`ObstacleUnicycleExact`], given at each solve.
@@ -6490,32 +6256,24 @@ impl<T> ::mpc_runtime::mpc::Model for ObstacleUnicycleExact<T> {
         }
     }
 }
-impl ObstacleUnicycleExact {
-    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-    pub fn new() -> Self {
-        Self::default()
-    }
-    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing), counted in the macro (a penalty over an array for
-    /// one entry).
-    pub const GENERATED_OPERATIONS: usize = 16289usize;
-    /// Arithmetic operations of one adjoint gradient with the objective (the
-    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
-    pub const GRADIENT_OPERATIONS: usize = 5238usize;
-    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
-    pub const OBJECTIVE_OPERATIONS: usize = 1281usize;
-    /// Whether the condensing code is unrolled over the stages (else a loop).
-    pub const UNROLLED: bool = false;
+///The kernels of [`ObstacleUnicycleExact`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct ObstacleUnicycleExactKernels<T> {
+    xbar: [[T; 3usize]; 16usize],
+    jac: [[T; 16usize]; 15usize],
+    obs: [[T; 2usize]; 15usize],
+    obs_jac: [[T; 0usize]; 15usize],
+    pen0_h: [[T; 3usize]; 15usize],
+    pen0_g: [[T; 2usize]; 15usize],
+    sens: [[T; 6usize]; 3usize],
+    hsum: [[T; 6usize]; 6usize],
+    gsum: [T; 6usize],
+    curv: [[T; 21usize]; 3usize],
 }
 impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-for ObstacleUnicycleExact<T> {
+for ObstacleUnicycleExactKernels<T> {
     fn default() -> Self {
-        let mut c = Self {
-            qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
-            solver: ::core::default::Default::default(),
-            moves: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize],
-            start: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize],
-            ubar: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
+        Self {
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
             jac: [[<T as ::mpc_runtime::Real>::ZERO; 16usize]; 15usize],
             obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
@@ -6526,60 +6284,23 @@ for ObstacleUnicycleExact<T> {
             hsum: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
             gsum: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
             curv: [[<T as ::mpc_runtime::Real>::ZERO; 21usize]; 3usize],
-            z: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
-            y_bounds: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
-            y_rows: [<T as ::mpc_runtime::Real>::ZERO; 0usize],
-        };
-        c.init();
-        c
+        }
     }
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
-    #[allow(clippy::all)]
-    fn init(&mut self) {}
-    /// Forgets the previous solution: the next solve starts cold, from zero moves.
-    pub fn reset(&mut self) {
-        self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize];
-        self.start = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize];
-        self.solver.reset();
-    }
-    ///The moves of the last successful solve.
-    pub fn moves(&self) -> [ObstacleUnicycleExactInput<T>; 3usize] {
-        self.moves.map(ObstacleUnicycleExactInput::from_array)
-    }
-    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
-    pub fn start_moves(&self) -> [ObstacleUnicycleExactInput<T>; 3usize] {
-        self.start.map(ObstacleUnicycleExactInput::from_array)
-    }
-    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
-    pub fn set_moves(&mut self, moves: &[ObstacleUnicycleExactInput<T>; 3usize]) {
-        self.start = moves.map(|m| m.to_array());
-    }
-    /// The QP of the last linearisation (the tests compare it with the witness's); after
-    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
-    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize> {
-        &self.qp
-    }
-    /// The QP a solve would build at `moves`: the model linearised and condensed along
-    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
-    /// at the iterate before its answer when it stopped on the gradient alone).
-    /// Changes the linearisation, not the moves or the warm start.
-    pub fn qp_at(
-        &mut self,
-        state: &ObstacleUnicycleExactState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &ObstacleUnicycleExactReference<T>,
-        params: &ObstacleUnicycleExactParams<T>,
-    ) -> Result<
-        &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
-        ::mpc_runtime::mpc::SolveError,
-    > {
-        Self::check(state, reference, params)?;
-        self.ubar.copy_from_slice(moves.as_flattened());
-        self.linearize_at(state, reference, params)?;
-        Ok(&self.qp)
-    }
-    /// `Err` for a non-finite argument.
+#[allow(clippy::all, unused_variables, unused_mut)]
+impl<
+    T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+> ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 6usize, 0usize>
+for ObstacleUnicycleExactKernels<T> {
+    type State = ObstacleUnicycleExactState<T>;
+    type Reference = ObstacleUnicycleExactReference<T>;
+    type Params = ObstacleUnicycleExactParams<T>;
+    type States = [[T; 3usize]; 15usize];
+    const LINEARIZATION_OPERATIONS: usize = ObstacleUnicycleExact::GENERATED_OPERATIONS;
+    const GRADIENT_OPERATIONS: usize = ObstacleUnicycleExact::GRADIENT_OPERATIONS;
+    const OBJECTIVE_OPERATIONS: usize = ObstacleUnicycleExact::OBJECTIVE_OPERATIONS;
+    const EXACT_HESSIAN: bool = true;
+    fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>) {}
     fn check(
         state: &ObstacleUnicycleExactState<T>,
         reference: &ObstacleUnicycleExactReference<T>,
@@ -6603,14 +6324,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
         }
         Ok(())
     }
-    /// Simulates and linearises the model along the nominal moves `self.ubar`,
-    /// evaluates the penalties, condenses, and sets the QP's bounds; returns the
-    /// objective of the nominal moves, [`Self::objective`]'s sums in its order, from
-    /// the values the linearisation computes anyway (the SQP's line search needs no
-    /// other pass at a point it linearises).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    fn linearize_at(
+    fn linearize(
         &mut self,
+        moves: &[[T; 2usize]; 3usize],
         state: &ObstacleUnicycleExactState<T>,
         reference: &ObstacleUnicycleExactReference<T>,
         params: &ObstacleUnicycleExactParams<T>,
@@ -6625,8 +6341,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
         let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..15usize {
-            let m = k.min(2usize);
-            let u: [T; 2usize] = ::core::array::from_fn(|i| self.ubar[m * 2usize + i]);
+            let u = moves[k.min(2usize)];
             let (next, jac) = ObstacleUnicycleExact::linearize(&self.xbar[k], &u, &p);
             finite_model = finite_model & finite(&jac);
             self.jac[k] = jac;
@@ -6637,7 +6352,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
             cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
-            if k + 1 == 15usize {}
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             let mut h = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
@@ -6657,9 +6371,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
             self.pen0_g[k] = g;
             self.xbar[k + 1] = next;
         }
-        let moves: [[T; 2usize]; 3usize] = ::core::array::from_fn(|j| ::core::array::from_fn(|
-            i|
-        self.ubar[j * 2usize + i]));
         for j in 0..3usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
@@ -6679,88 +6390,1104 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
         if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
-        let mut gauss_newton = false;
-        loop {
+        Ok(cost)
+    }
+    fn condense(
+        &mut self,
+        qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &ObstacleUnicycleExactReference<T>,
+    ) {
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        {
+            let c0: T = moves[0usize][0usize];
+            let c1: T = moves[0usize][1usize];
+            let c2: T = moves[1usize][0usize];
+            let c3: T = moves[1usize][1usize];
+            let c4: T = moves[2usize][0usize];
+            let c5: T = moves[2usize][1usize];
+            let c6: T = uref[0usize];
+            let c7: T = uref[1usize];
+            let c8: T = uprev[0usize];
+            let c9: T = uprev[1usize];
+            let c13: T = c6 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
+            let c15: T = c8 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
+            let c16: T = c13 + c15;
+            let c17: T = c7 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
+            let c18: T = c9 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
+            let c19: T = c17 + c18;
+            let c21: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.4);
+            let c22: T = c16 + c21;
+            let c23: T = c2 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
+            let c24: T = c22 + c23;
+            let c25: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.4);
+            let c26: T = c19 + c25;
+            let c27: T = c3 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
+            let c28: T = c26 + c27;
+            let c29: T = c0 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
+            let c30: T = c13 + c29;
+            let c31: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.4);
+            let c32: T = c30 + c31;
+            let c33: T = c4 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
+            let c34: T = c32 + c33;
+            let c35: T = c1 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
+            let c36: T = c17 + c35;
+            let c37: T = c3 * <T as ::mpc_runtime::Scalar>::constant(0.4);
+            let c38: T = c36 + c37;
+            let c39: T = c5 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
+            let c40: T = c38 + c39;
+            let c41: T = c13 + c23;
+            let c42: T = c4
+                * <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004);
+            let c43: T = c41 + c42;
+            let c44: T = c17 + c27;
+            let c45: T = c5
+                * <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004);
+            let c46: T = c44 + c45;
+            self.gsum[0usize] = c24;
+            self.gsum[1usize] = c28;
+            self.gsum[2usize] = c34;
+            self.gsum[3usize] = c40;
+            self.gsum[4usize] = c43;
+            self.gsum[5usize] = c46;
+        }
+        self.hsum[0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.4);
+        self.hsum[1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        self.hsum[1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.4);
+        self.hsum[2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(-0.1);
+        self.hsum[2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        self.hsum[2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.4);
+        self.hsum[3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        self.hsum[3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(-0.1);
+        self.hsum[3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        self.hsum[3usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.4);
+        self.hsum[4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        self.hsum[4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        self.hsum[4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(-0.1);
+        self.hsum[4usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        self.hsum[4usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.30000000000000004,
+        );
+        self.hsum[5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        self.hsum[5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        self.hsum[5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        self.hsum[5usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(-0.1);
+        self.hsum[5usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        self.hsum[5usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
+            0.30000000000000004,
+        );
+        self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 3usize];
+        self.curv = [[<T as ::mpc_runtime::Real>::ZERO; 21usize]; 3usize];
+        for k in 0..14usize {
             {
-                let c0: T = self.ubar[0usize];
-                let c1: T = self.ubar[1usize];
-                let c2: T = self.ubar[2usize];
-                let c3: T = self.ubar[3usize];
-                let c4: T = self.ubar[4usize];
-                let c5: T = self.ubar[5usize];
-                let c6: T = uref[0usize];
-                let c7: T = uref[1usize];
-                let c8: T = uprev[0usize];
-                let c9: T = uprev[1usize];
-                let c13: T = c6 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-                let c15: T = c8 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-                let c16: T = c13 + c15;
-                let c17: T = c7 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-                let c18: T = c9 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-                let c19: T = c17 + c18;
-                let c21: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.4);
-                let c22: T = c16 + c21;
-                let c23: T = c2 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-                let c24: T = c22 + c23;
-                let c25: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.4);
-                let c26: T = c19 + c25;
-                let c27: T = c3 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-                let c28: T = c26 + c27;
-                let c29: T = c0 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-                let c30: T = c13 + c29;
-                let c31: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.4);
-                let c32: T = c30 + c31;
-                let c33: T = c4 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-                let c34: T = c32 + c33;
-                let c35: T = c1 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-                let c36: T = c17 + c35;
-                let c37: T = c3 * <T as ::mpc_runtime::Scalar>::constant(0.4);
-                let c38: T = c36 + c37;
-                let c39: T = c5 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-                let c40: T = c38 + c39;
-                let c41: T = c13 + c23;
-                let c42: T = c4
-                    * <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004);
-                let c43: T = c41 + c42;
-                let c44: T = c17 + c27;
-                let c45: T = c5
-                    * <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004);
-                let c46: T = c44 + c45;
-                self.gsum[0usize] = c24;
-                self.gsum[1usize] = c28;
-                self.gsum[2usize] = c34;
-                self.gsum[3usize] = c40;
-                self.gsum[4usize] = c43;
-                self.gsum[5usize] = c46;
+                let c7: T = self.sens[0usize][0usize];
+                let c8: T = self.sens[0usize][1usize];
+                let c9: T = self.sens[0usize][2usize];
+                let c10: T = self.sens[0usize][3usize];
+                let c11: T = self.sens[0usize][4usize];
+                let c12: T = self.sens[0usize][5usize];
+                let c13: T = self.sens[1usize][0usize];
+                let c14: T = self.sens[1usize][1usize];
+                let c15: T = self.sens[1usize][2usize];
+                let c16: T = self.sens[1usize][3usize];
+                let c17: T = self.sens[1usize][4usize];
+                let c18: T = self.sens[1usize][5usize];
+                let c19: T = self.sens[2usize][0usize];
+                let c20: T = self.sens[2usize][1usize];
+                let c21: T = self.sens[2usize][2usize];
+                let c22: T = self.sens[2usize][3usize];
+                let c23: T = self.sens[2usize][4usize];
+                let c24: T = self.sens[2usize][5usize];
+                let c25: T = self.hsum[0usize][0usize];
+                let c26: T = self.hsum[1usize][0usize];
+                let c27: T = self.hsum[1usize][1usize];
+                let c28: T = self.hsum[2usize][0usize];
+                let c29: T = self.hsum[2usize][1usize];
+                let c30: T = self.hsum[2usize][2usize];
+                let c31: T = self.hsum[3usize][0usize];
+                let c32: T = self.hsum[3usize][1usize];
+                let c33: T = self.hsum[3usize][2usize];
+                let c34: T = self.hsum[3usize][3usize];
+                let c35: T = self.hsum[4usize][0usize];
+                let c36: T = self.hsum[4usize][1usize];
+                let c37: T = self.hsum[4usize][2usize];
+                let c38: T = self.hsum[4usize][3usize];
+                let c39: T = self.hsum[4usize][4usize];
+                let c40: T = self.hsum[5usize][0usize];
+                let c41: T = self.hsum[5usize][1usize];
+                let c42: T = self.hsum[5usize][2usize];
+                let c43: T = self.hsum[5usize][3usize];
+                let c44: T = self.hsum[5usize][4usize];
+                let c45: T = self.hsum[5usize][5usize];
+                let c46: T = self.gsum[0usize];
+                let c47: T = self.gsum[1usize];
+                let c48: T = self.gsum[2usize];
+                let c49: T = self.gsum[3usize];
+                let c50: T = self.gsum[4usize];
+                let c51: T = self.gsum[5usize];
+                let c52: T = self.curv[0usize][0usize];
+                let c53: T = self.curv[0usize][1usize];
+                let c54: T = self.curv[0usize][2usize];
+                let c55: T = self.curv[0usize][3usize];
+                let c56: T = self.curv[0usize][4usize];
+                let c57: T = self.curv[0usize][5usize];
+                let c58: T = self.curv[0usize][6usize];
+                let c59: T = self.curv[0usize][7usize];
+                let c60: T = self.curv[0usize][8usize];
+                let c61: T = self.curv[0usize][9usize];
+                let c62: T = self.curv[0usize][10usize];
+                let c63: T = self.curv[0usize][11usize];
+                let c64: T = self.curv[0usize][12usize];
+                let c65: T = self.curv[0usize][13usize];
+                let c66: T = self.curv[0usize][14usize];
+                let c67: T = self.curv[0usize][15usize];
+                let c68: T = self.curv[0usize][16usize];
+                let c69: T = self.curv[0usize][17usize];
+                let c70: T = self.curv[0usize][18usize];
+                let c71: T = self.curv[0usize][19usize];
+                let c72: T = self.curv[0usize][20usize];
+                let c73: T = self.curv[1usize][0usize];
+                let c74: T = self.curv[1usize][1usize];
+                let c75: T = self.curv[1usize][2usize];
+                let c76: T = self.curv[1usize][3usize];
+                let c77: T = self.curv[1usize][4usize];
+                let c78: T = self.curv[1usize][5usize];
+                let c79: T = self.curv[1usize][6usize];
+                let c80: T = self.curv[1usize][7usize];
+                let c81: T = self.curv[1usize][8usize];
+                let c82: T = self.curv[1usize][9usize];
+                let c83: T = self.curv[1usize][10usize];
+                let c84: T = self.curv[1usize][11usize];
+                let c85: T = self.curv[1usize][12usize];
+                let c86: T = self.curv[1usize][13usize];
+                let c87: T = self.curv[1usize][14usize];
+                let c88: T = self.curv[1usize][15usize];
+                let c89: T = self.curv[1usize][16usize];
+                let c90: T = self.curv[1usize][17usize];
+                let c91: T = self.curv[1usize][18usize];
+                let c92: T = self.curv[1usize][19usize];
+                let c93: T = self.curv[1usize][20usize];
+                let c94: T = self.curv[2usize][0usize];
+                let c95: T = self.curv[2usize][1usize];
+                let c96: T = self.curv[2usize][2usize];
+                let c97: T = self.curv[2usize][3usize];
+                let c98: T = self.curv[2usize][4usize];
+                let c99: T = self.curv[2usize][5usize];
+                let c100: T = self.curv[2usize][6usize];
+                let c101: T = self.curv[2usize][7usize];
+                let c102: T = self.curv[2usize][8usize];
+                let c103: T = self.curv[2usize][9usize];
+                let c104: T = self.curv[2usize][10usize];
+                let c105: T = self.curv[2usize][11usize];
+                let c106: T = self.curv[2usize][12usize];
+                let c107: T = self.curv[2usize][13usize];
+                let c108: T = self.curv[2usize][14usize];
+                let c109: T = self.curv[2usize][15usize];
+                let c110: T = self.curv[2usize][16usize];
+                let c111: T = self.curv[2usize][17usize];
+                let c112: T = self.curv[2usize][18usize];
+                let c113: T = self.curv[2usize][19usize];
+                let c114: T = self.curv[2usize][20usize];
+                let c115: T = if k.min(2usize) == 0usize {
+                    <T as ::mpc_runtime::Real>::ONE
+                } else {
+                    <T as ::mpc_runtime::Real>::ZERO
+                };
+                let c116: T = if k.min(2usize) == 1usize {
+                    <T as ::mpc_runtime::Real>::ONE
+                } else {
+                    <T as ::mpc_runtime::Real>::ZERO
+                };
+                let c117: T = if k.min(2usize) == 2usize {
+                    <T as ::mpc_runtime::Real>::ONE
+                } else {
+                    <T as ::mpc_runtime::Real>::ZERO
+                };
+                let c119: T = self.jac[k][0usize];
+                let c120: T = self.jac[k][1usize];
+                let c121: T = self.jac[k][2usize];
+                let c122: T = self.jac[k][3usize];
+                let c123: T = self.jac[k][4usize];
+                let c124: T = self.jac[k][5usize];
+                let c126: T = self.obs[k][0usize];
+                let c127: T = self.obs[k][1usize];
+                let c128: T = reference.track[k][0usize];
+                let c129: T = reference.track[k][1usize];
+                let c130: T = self.jac[k][6usize];
+                let c131: T = self.jac[k][7usize];
+                let c132: T = self.jac[k][8usize];
+                let c133: T = self.jac[k][9usize];
+                let c134: T = self.jac[k][10usize];
+                let c135: T = self.jac[k][11usize];
+                let c136: T = self.jac[k][12usize];
+                let c137: T = self.jac[k][13usize];
+                let c138: T = self.jac[k][14usize];
+                let c139: T = self.jac[k][15usize];
+                let c140: T = self.pen0_h[k][0usize];
+                let c141: T = self.pen0_h[k][1usize];
+                let c142: T = self.pen0_h[k][2usize];
+                let c143: T = self.pen0_g[k][0usize];
+                let c144: T = self.pen0_g[k][1usize];
+                let c145: T = c19 * c119;
+                let c146: T = c7 + c145;
+                let c147: T = c115 * c121;
+                let c148: T = c146 + c147;
+                let c149: T = c20 * c119;
+                let c150: T = c8 + c149;
+                let c151: T = c115 * c122;
+                let c152: T = c150 + c151;
+                let c153: T = c21 * c119;
+                let c154: T = c9 + c153;
+                let c155: T = c116 * c121;
+                let c156: T = c154 + c155;
+                let c157: T = c22 * c119;
+                let c158: T = c10 + c157;
+                let c159: T = c116 * c122;
+                let c160: T = c158 + c159;
+                let c161: T = c23 * c119;
+                let c162: T = c11 + c161;
+                let c163: T = c117 * c121;
+                let c164: T = c162 + c163;
+                let c165: T = c24 * c119;
+                let c166: T = c12 + c165;
+                let c167: T = c117 * c122;
+                let c168: T = c166 + c167;
+                let c169: T = c19 * c120;
+                let c170: T = c13 + c169;
+                let c171: T = c115 * c123;
+                let c172: T = c170 + c171;
+                let c173: T = c20 * c120;
+                let c174: T = c14 + c173;
+                let c175: T = c115 * c124;
+                let c176: T = c174 + c175;
+                let c177: T = c21 * c120;
+                let c178: T = c15 + c177;
+                let c179: T = c116 * c123;
+                let c180: T = c178 + c179;
+                let c181: T = c22 * c120;
+                let c182: T = c16 + c181;
+                let c183: T = c116 * c124;
+                let c184: T = c182 + c183;
+                let c185: T = c23 * c120;
+                let c186: T = c17 + c185;
+                let c187: T = c117 * c123;
+                let c188: T = c186 + c187;
+                let c189: T = c24 * c120;
+                let c190: T = c18 + c189;
+                let c191: T = c117 * c124;
+                let c192: T = c190 + c191;
+                let c193: T = c115 * <T as ::mpc_runtime::Scalar>::constant(0.1);
+                let c194: T = c20 + c193;
+                let c195: T = c116 * <T as ::mpc_runtime::Scalar>::constant(0.1);
+                let c196: T = c22 + c195;
+                let c197: T = c117 * <T as ::mpc_runtime::Scalar>::constant(0.1);
+                let c198: T = c24 + c197;
+                let c223: T = c126 - c128;
+                let c225: T = c148 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                let c226: T = c223 * c225;
+                let c227: T = c46 + c226;
+                let c228: T = c148 * c225;
+                let c229: T = c25 + c228;
+                let c230: T = c152 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                let c231: T = c223 * c230;
+                let c232: T = c47 + c231;
+                let c233: T = c148 * c230;
+                let c234: T = c26 + c233;
+                let c235: T = c152 * c230;
+                let c236: T = c27 + c235;
+                let c237: T = c156 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                let c238: T = c223 * c237;
+                let c239: T = c48 + c238;
+                let c240: T = c148 * c237;
+                let c241: T = c28 + c240;
+                let c242: T = c152 * c237;
+                let c243: T = c29 + c242;
+                let c244: T = c156 * c237;
+                let c245: T = c30 + c244;
+                let c246: T = c160 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                let c247: T = c223 * c246;
+                let c248: T = c49 + c247;
+                let c249: T = c148 * c246;
+                let c250: T = c31 + c249;
+                let c251: T = c152 * c246;
+                let c252: T = c32 + c251;
+                let c253: T = c156 * c246;
+                let c254: T = c33 + c253;
+                let c255: T = c160 * c246;
+                let c256: T = c34 + c255;
+                let c257: T = c164 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                let c258: T = c223 * c257;
+                let c259: T = c50 + c258;
+                let c260: T = c148 * c257;
+                let c261: T = c35 + c260;
+                let c262: T = c152 * c257;
+                let c263: T = c36 + c262;
+                let c264: T = c156 * c257;
+                let c265: T = c37 + c264;
+                let c266: T = c160 * c257;
+                let c267: T = c38 + c266;
+                let c268: T = c164 * c257;
+                let c269: T = c39 + c268;
+                let c270: T = c168 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                let c271: T = c223 * c270;
+                let c272: T = c51 + c271;
+                let c273: T = c148 * c270;
+                let c274: T = c40 + c273;
+                let c275: T = c152 * c270;
+                let c276: T = c41 + c275;
+                let c277: T = c156 * c270;
+                let c278: T = c42 + c277;
+                let c279: T = c160 * c270;
+                let c280: T = c43 + c279;
+                let c281: T = c164 * c270;
+                let c282: T = c44 + c281;
+                let c283: T = c168 * c270;
+                let c284: T = c45 + c283;
+                let c285: T = c127 - c129;
+                let c286: T = c172 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                let c287: T = c285 * c286;
+                let c288: T = c227 + c287;
+                let c289: T = c172 * c286;
+                let c290: T = c229 + c289;
+                let c291: T = c176 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                let c292: T = c285 * c291;
+                let c293: T = c232 + c292;
+                let c294: T = c172 * c291;
+                let c295: T = c234 + c294;
+                let c296: T = c176 * c291;
+                let c297: T = c236 + c296;
+                let c298: T = c180 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                let c299: T = c285 * c298;
+                let c300: T = c239 + c299;
+                let c301: T = c172 * c298;
+                let c302: T = c241 + c301;
+                let c303: T = c176 * c298;
+                let c304: T = c243 + c303;
+                let c305: T = c180 * c298;
+                let c306: T = c245 + c305;
+                let c307: T = c184 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                let c308: T = c285 * c307;
+                let c309: T = c248 + c308;
+                let c310: T = c172 * c307;
+                let c311: T = c250 + c310;
+                let c312: T = c176 * c307;
+                let c313: T = c252 + c312;
+                let c314: T = c180 * c307;
+                let c315: T = c254 + c314;
+                let c316: T = c184 * c307;
+                let c317: T = c256 + c316;
+                let c318: T = c188 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                let c319: T = c285 * c318;
+                let c320: T = c259 + c319;
+                let c321: T = c172 * c318;
+                let c322: T = c261 + c321;
+                let c323: T = c176 * c318;
+                let c324: T = c263 + c323;
+                let c325: T = c180 * c318;
+                let c326: T = c265 + c325;
+                let c327: T = c184 * c318;
+                let c328: T = c267 + c327;
+                let c329: T = c188 * c318;
+                let c330: T = c269 + c329;
+                let c331: T = c192 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                let c332: T = c285 * c331;
+                let c333: T = c272 + c332;
+                let c334: T = c172 * c331;
+                let c335: T = c274 + c334;
+                let c336: T = c176 * c331;
+                let c337: T = c276 + c336;
+                let c338: T = c180 * c331;
+                let c339: T = c278 + c338;
+                let c340: T = c184 * c331;
+                let c341: T = c280 + c340;
+                let c342: T = c188 * c331;
+                let c343: T = c282 + c342;
+                let c344: T = c192 * c331;
+                let c345: T = c284 + c344;
+                let c346: T = c140 * c148;
+                let c347: T = c141 * c172;
+                let c348: T = c346 + c347;
+                let c349: T = c140 * c152;
+                let c350: T = c141 * c176;
+                let c351: T = c349 + c350;
+                let c352: T = c140 * c156;
+                let c353: T = c141 * c180;
+                let c354: T = c352 + c353;
+                let c355: T = c140 * c160;
+                let c356: T = c141 * c184;
+                let c357: T = c355 + c356;
+                let c358: T = c140 * c164;
+                let c359: T = c141 * c188;
+                let c360: T = c358 + c359;
+                let c361: T = c140 * c168;
+                let c362: T = c141 * c192;
+                let c363: T = c361 + c362;
+                let c364: T = c141 * c148;
+                let c365: T = c142 * c172;
+                let c366: T = c364 + c365;
+                let c367: T = c141 * c152;
+                let c368: T = c142 * c176;
+                let c369: T = c367 + c368;
+                let c370: T = c141 * c156;
+                let c371: T = c142 * c180;
+                let c372: T = c370 + c371;
+                let c373: T = c141 * c160;
+                let c374: T = c142 * c184;
+                let c375: T = c373 + c374;
+                let c376: T = c141 * c164;
+                let c377: T = c142 * c188;
+                let c378: T = c376 + c377;
+                let c379: T = c141 * c168;
+                let c380: T = c142 * c192;
+                let c381: T = c379 + c380;
+                let c382: T = c143 * c148;
+                let c383: T = c288 + c382;
+                let c384: T = c144 * c172;
+                let c385: T = c383 + c384;
+                let c386: T = c148 * c348;
+                let c387: T = c290 + c386;
+                let c388: T = c172 * c366;
+                let c389: T = c387 + c388;
+                let c390: T = c143 * c152;
+                let c391: T = c293 + c390;
+                let c392: T = c144 * c176;
+                let c393: T = c391 + c392;
+                let c394: T = c152 * c348;
+                let c395: T = c295 + c394;
+                let c396: T = c176 * c366;
+                let c397: T = c395 + c396;
+                let c398: T = c152 * c351;
+                let c399: T = c297 + c398;
+                let c400: T = c176 * c369;
+                let c401: T = c399 + c400;
+                let c402: T = c143 * c156;
+                let c403: T = c300 + c402;
+                let c404: T = c144 * c180;
+                let c405: T = c403 + c404;
+                let c406: T = c156 * c348;
+                let c407: T = c302 + c406;
+                let c408: T = c180 * c366;
+                let c409: T = c407 + c408;
+                let c410: T = c156 * c351;
+                let c411: T = c304 + c410;
+                let c412: T = c180 * c369;
+                let c413: T = c411 + c412;
+                let c414: T = c156 * c354;
+                let c415: T = c306 + c414;
+                let c416: T = c180 * c372;
+                let c417: T = c415 + c416;
+                let c418: T = c143 * c160;
+                let c419: T = c309 + c418;
+                let c420: T = c144 * c184;
+                let c421: T = c419 + c420;
+                let c422: T = c160 * c348;
+                let c423: T = c311 + c422;
+                let c424: T = c184 * c366;
+                let c425: T = c423 + c424;
+                let c426: T = c160 * c351;
+                let c427: T = c313 + c426;
+                let c428: T = c184 * c369;
+                let c429: T = c427 + c428;
+                let c430: T = c160 * c354;
+                let c431: T = c315 + c430;
+                let c432: T = c184 * c372;
+                let c433: T = c431 + c432;
+                let c434: T = c160 * c357;
+                let c435: T = c317 + c434;
+                let c436: T = c184 * c375;
+                let c437: T = c435 + c436;
+                let c438: T = c143 * c164;
+                let c439: T = c320 + c438;
+                let c440: T = c144 * c188;
+                let c441: T = c439 + c440;
+                let c442: T = c164 * c348;
+                let c443: T = c322 + c442;
+                let c444: T = c188 * c366;
+                let c445: T = c443 + c444;
+                let c446: T = c164 * c351;
+                let c447: T = c324 + c446;
+                let c448: T = c188 * c369;
+                let c449: T = c447 + c448;
+                let c450: T = c164 * c354;
+                let c451: T = c326 + c450;
+                let c452: T = c188 * c372;
+                let c453: T = c451 + c452;
+                let c454: T = c164 * c357;
+                let c455: T = c328 + c454;
+                let c456: T = c188 * c375;
+                let c457: T = c455 + c456;
+                let c458: T = c164 * c360;
+                let c459: T = c330 + c458;
+                let c460: T = c188 * c378;
+                let c461: T = c459 + c460;
+                let c462: T = c143 * c168;
+                let c463: T = c333 + c462;
+                let c464: T = c144 * c192;
+                let c465: T = c463 + c464;
+                let c466: T = c168 * c348;
+                let c467: T = c335 + c466;
+                let c468: T = c192 * c366;
+                let c469: T = c467 + c468;
+                let c470: T = c168 * c351;
+                let c471: T = c337 + c470;
+                let c472: T = c192 * c369;
+                let c473: T = c471 + c472;
+                let c474: T = c168 * c354;
+                let c475: T = c339 + c474;
+                let c476: T = c192 * c372;
+                let c477: T = c475 + c476;
+                let c478: T = c168 * c357;
+                let c479: T = c341 + c478;
+                let c480: T = c192 * c375;
+                let c481: T = c479 + c480;
+                let c482: T = c168 * c360;
+                let c483: T = c343 + c482;
+                let c484: T = c192 * c378;
+                let c485: T = c483 + c484;
+                let c486: T = c168 * c363;
+                let c487: T = c345 + c486;
+                let c488: T = c192 * c381;
+                let c489: T = c487 + c488;
+                let c490: T = c19 * c130;
+                let c491: T = c115 * c131;
+                let c492: T = c490 + c491;
+                let c493: T = c20 * c130;
+                let c494: T = c115 * c132;
+                let c495: T = c493 + c494;
+                let c496: T = c21 * c130;
+                let c497: T = c116 * c131;
+                let c498: T = c496 + c497;
+                let c499: T = c22 * c130;
+                let c500: T = c116 * c132;
+                let c501: T = c499 + c500;
+                let c502: T = c23 * c130;
+                let c503: T = c117 * c131;
+                let c504: T = c502 + c503;
+                let c505: T = c24 * c130;
+                let c506: T = c117 * c132;
+                let c507: T = c505 + c506;
+                let c508: T = c19 * c131;
+                let c509: T = c20 * c131;
+                let c510: T = c115 * c133;
+                let c511: T = c509 + c510;
+                let c512: T = c21 * c131;
+                let c513: T = c22 * c131;
+                let c514: T = c116 * c133;
+                let c515: T = c513 + c514;
+                let c516: T = c23 * c131;
+                let c518: T = c117 * c133;
+                let c520: T = c19 * c132;
+                let c521: T = c510 + c520;
+                let c522: T = c20 * c132;
+                let c523: T = c115 * c134;
+                let c524: T = c522 + c523;
+                let c525: T = c21 * c132;
+                let c526: T = c514 + c525;
+                let c527: T = c22 * c132;
+                let c528: T = c116 * c134;
+                let c529: T = c527 + c528;
+                let c530: T = c23 * c132;
+                let c531: T = c518 + c530;
+                let c532: T = c24 * c132;
+                let c533: T = c117 * c134;
+                let c534: T = c532 + c533;
+                let c535: T = c94 * c119;
+                let c536: T = c52 + c535;
+                let c537: T = c19 * c492;
+                let c538: T = c536 + c537;
+                let c539: T = c115 * c508;
+                let c540: T = c538 + c539;
+                let c541: T = c95 * c119;
+                let c542: T = c53 + c541;
+                let c543: T = c20 * c492;
+                let c544: T = c542 + c543;
+                let c545: T = c115 * c521;
+                let c546: T = c544 + c545;
+                let c547: T = c96 * c119;
+                let c548: T = c54 + c547;
+                let c549: T = c20 * c495;
+                let c550: T = c548 + c549;
+                let c551: T = c115 * c524;
+                let c552: T = c550 + c551;
+                let c553: T = c97 * c119;
+                let c554: T = c55 + c553;
+                let c555: T = c21 * c492;
+                let c556: T = c554 + c555;
+                let c557: T = c116 * c508;
+                let c558: T = c556 + c557;
+                let c559: T = c98 * c119;
+                let c560: T = c56 + c559;
+                let c561: T = c21 * c495;
+                let c562: T = c560 + c561;
+                let c563: T = c116 * c511;
+                let c564: T = c562 + c563;
+                let c565: T = c99 * c119;
+                let c566: T = c57 + c565;
+                let c567: T = c21 * c498;
+                let c568: T = c566 + c567;
+                let c569: T = c116 * c512;
+                let c570: T = c568 + c569;
+                let c571: T = c100 * c119;
+                let c572: T = c58 + c571;
+                let c573: T = c22 * c492;
+                let c574: T = c572 + c573;
+                let c575: T = c116 * c521;
+                let c576: T = c574 + c575;
+                let c577: T = c101 * c119;
+                let c578: T = c59 + c577;
+                let c579: T = c22 * c495;
+                let c580: T = c578 + c579;
+                let c581: T = c116 * c524;
+                let c582: T = c580 + c581;
+                let c583: T = c102 * c119;
+                let c584: T = c60 + c583;
+                let c585: T = c22 * c498;
+                let c586: T = c584 + c585;
+                let c587: T = c116 * c526;
+                let c588: T = c586 + c587;
+                let c589: T = c103 * c119;
+                let c590: T = c61 + c589;
+                let c591: T = c22 * c501;
+                let c592: T = c590 + c591;
+                let c593: T = c116 * c529;
+                let c594: T = c592 + c593;
+                let c595: T = c104 * c119;
+                let c596: T = c62 + c595;
+                let c597: T = c23 * c492;
+                let c598: T = c596 + c597;
+                let c599: T = c117 * c508;
+                let c600: T = c598 + c599;
+                let c601: T = c105 * c119;
+                let c602: T = c63 + c601;
+                let c603: T = c23 * c495;
+                let c604: T = c602 + c603;
+                let c605: T = c117 * c511;
+                let c606: T = c604 + c605;
+                let c607: T = c106 * c119;
+                let c608: T = c64 + c607;
+                let c609: T = c23 * c498;
+                let c610: T = c608 + c609;
+                let c611: T = c117 * c512;
+                let c612: T = c610 + c611;
+                let c613: T = c107 * c119;
+                let c614: T = c65 + c613;
+                let c615: T = c23 * c501;
+                let c616: T = c614 + c615;
+                let c617: T = c117 * c515;
+                let c618: T = c616 + c617;
+                let c619: T = c108 * c119;
+                let c620: T = c66 + c619;
+                let c621: T = c23 * c504;
+                let c622: T = c620 + c621;
+                let c623: T = c117 * c516;
+                let c624: T = c622 + c623;
+                let c625: T = c109 * c119;
+                let c626: T = c67 + c625;
+                let c627: T = c24 * c492;
+                let c628: T = c626 + c627;
+                let c629: T = c117 * c521;
+                let c630: T = c628 + c629;
+                let c631: T = c110 * c119;
+                let c632: T = c68 + c631;
+                let c633: T = c24 * c495;
+                let c634: T = c632 + c633;
+                let c635: T = c117 * c524;
+                let c636: T = c634 + c635;
+                let c637: T = c111 * c119;
+                let c638: T = c69 + c637;
+                let c639: T = c24 * c498;
+                let c640: T = c638 + c639;
+                let c641: T = c117 * c526;
+                let c642: T = c640 + c641;
+                let c643: T = c112 * c119;
+                let c644: T = c70 + c643;
+                let c645: T = c24 * c501;
+                let c646: T = c644 + c645;
+                let c647: T = c117 * c529;
+                let c648: T = c646 + c647;
+                let c649: T = c113 * c119;
+                let c650: T = c71 + c649;
+                let c651: T = c24 * c504;
+                let c652: T = c650 + c651;
+                let c653: T = c117 * c531;
+                let c654: T = c652 + c653;
+                let c655: T = c114 * c119;
+                let c656: T = c72 + c655;
+                let c657: T = c24 * c507;
+                let c658: T = c656 + c657;
+                let c659: T = c117 * c534;
+                let c660: T = c658 + c659;
+                let c661: T = c19 * c135;
+                let c662: T = c115 * c136;
+                let c663: T = c661 + c662;
+                let c664: T = c20 * c135;
+                let c665: T = c115 * c137;
+                let c666: T = c664 + c665;
+                let c667: T = c21 * c135;
+                let c668: T = c116 * c136;
+                let c669: T = c667 + c668;
+                let c670: T = c22 * c135;
+                let c671: T = c116 * c137;
+                let c672: T = c670 + c671;
+                let c673: T = c23 * c135;
+                let c674: T = c117 * c136;
+                let c675: T = c673 + c674;
+                let c676: T = c24 * c135;
+                let c677: T = c117 * c137;
+                let c678: T = c676 + c677;
+                let c679: T = c19 * c136;
+                let c680: T = c20 * c136;
+                let c681: T = c115 * c138;
+                let c682: T = c680 + c681;
+                let c683: T = c21 * c136;
+                let c684: T = c22 * c136;
+                let c685: T = c116 * c138;
+                let c686: T = c684 + c685;
+                let c687: T = c23 * c136;
+                let c689: T = c117 * c138;
+                let c691: T = c19 * c137;
+                let c692: T = c681 + c691;
+                let c693: T = c20 * c137;
+                let c694: T = c115 * c139;
+                let c695: T = c693 + c694;
+                let c696: T = c21 * c137;
+                let c697: T = c685 + c696;
+                let c698: T = c22 * c137;
+                let c699: T = c116 * c139;
+                let c700: T = c698 + c699;
+                let c701: T = c23 * c137;
+                let c702: T = c689 + c701;
+                let c703: T = c24 * c137;
+                let c704: T = c117 * c139;
+                let c705: T = c703 + c704;
+                let c706: T = c94 * c120;
+                let c707: T = c73 + c706;
+                let c708: T = c19 * c663;
+                let c709: T = c707 + c708;
+                let c710: T = c115 * c679;
+                let c711: T = c709 + c710;
+                let c712: T = c95 * c120;
+                let c713: T = c74 + c712;
+                let c714: T = c20 * c663;
+                let c715: T = c713 + c714;
+                let c716: T = c115 * c692;
+                let c717: T = c715 + c716;
+                let c718: T = c96 * c120;
+                let c719: T = c75 + c718;
+                let c720: T = c20 * c666;
+                let c721: T = c719 + c720;
+                let c722: T = c115 * c695;
+                let c723: T = c721 + c722;
+                let c724: T = c97 * c120;
+                let c725: T = c76 + c724;
+                let c726: T = c21 * c663;
+                let c727: T = c725 + c726;
+                let c728: T = c116 * c679;
+                let c729: T = c727 + c728;
+                let c730: T = c98 * c120;
+                let c731: T = c77 + c730;
+                let c732: T = c21 * c666;
+                let c733: T = c731 + c732;
+                let c734: T = c116 * c682;
+                let c735: T = c733 + c734;
+                let c736: T = c99 * c120;
+                let c737: T = c78 + c736;
+                let c738: T = c21 * c669;
+                let c739: T = c737 + c738;
+                let c740: T = c116 * c683;
+                let c741: T = c739 + c740;
+                let c742: T = c100 * c120;
+                let c743: T = c79 + c742;
+                let c744: T = c22 * c663;
+                let c745: T = c743 + c744;
+                let c746: T = c116 * c692;
+                let c747: T = c745 + c746;
+                let c748: T = c101 * c120;
+                let c749: T = c80 + c748;
+                let c750: T = c22 * c666;
+                let c751: T = c749 + c750;
+                let c752: T = c116 * c695;
+                let c753: T = c751 + c752;
+                let c754: T = c102 * c120;
+                let c755: T = c81 + c754;
+                let c756: T = c22 * c669;
+                let c757: T = c755 + c756;
+                let c758: T = c116 * c697;
+                let c759: T = c757 + c758;
+                let c760: T = c103 * c120;
+                let c761: T = c82 + c760;
+                let c762: T = c22 * c672;
+                let c763: T = c761 + c762;
+                let c764: T = c116 * c700;
+                let c765: T = c763 + c764;
+                let c766: T = c104 * c120;
+                let c767: T = c83 + c766;
+                let c768: T = c23 * c663;
+                let c769: T = c767 + c768;
+                let c770: T = c117 * c679;
+                let c771: T = c769 + c770;
+                let c772: T = c105 * c120;
+                let c773: T = c84 + c772;
+                let c774: T = c23 * c666;
+                let c775: T = c773 + c774;
+                let c776: T = c117 * c682;
+                let c777: T = c775 + c776;
+                let c778: T = c106 * c120;
+                let c779: T = c85 + c778;
+                let c780: T = c23 * c669;
+                let c781: T = c779 + c780;
+                let c782: T = c117 * c683;
+                let c783: T = c781 + c782;
+                let c784: T = c107 * c120;
+                let c785: T = c86 + c784;
+                let c786: T = c23 * c672;
+                let c787: T = c785 + c786;
+                let c788: T = c117 * c686;
+                let c789: T = c787 + c788;
+                let c790: T = c108 * c120;
+                let c791: T = c87 + c790;
+                let c792: T = c23 * c675;
+                let c793: T = c791 + c792;
+                let c794: T = c117 * c687;
+                let c795: T = c793 + c794;
+                let c796: T = c109 * c120;
+                let c797: T = c88 + c796;
+                let c798: T = c24 * c663;
+                let c799: T = c797 + c798;
+                let c800: T = c117 * c692;
+                let c801: T = c799 + c800;
+                let c802: T = c110 * c120;
+                let c803: T = c89 + c802;
+                let c804: T = c24 * c666;
+                let c805: T = c803 + c804;
+                let c806: T = c117 * c695;
+                let c807: T = c805 + c806;
+                let c808: T = c111 * c120;
+                let c809: T = c90 + c808;
+                let c810: T = c24 * c669;
+                let c811: T = c809 + c810;
+                let c812: T = c117 * c697;
+                let c813: T = c811 + c812;
+                let c814: T = c112 * c120;
+                let c815: T = c91 + c814;
+                let c816: T = c24 * c672;
+                let c817: T = c815 + c816;
+                let c818: T = c117 * c700;
+                let c819: T = c817 + c818;
+                let c820: T = c113 * c120;
+                let c821: T = c92 + c820;
+                let c822: T = c24 * c675;
+                let c823: T = c821 + c822;
+                let c824: T = c117 * c702;
+                let c825: T = c823 + c824;
+                let c826: T = c114 * c120;
+                let c827: T = c93 + c826;
+                let c828: T = c24 * c678;
+                let c829: T = c827 + c828;
+                let c830: T = c117 * c705;
+                let c831: T = c829 + c830;
+                let c832: T = c223 * <T as ::mpc_runtime::Scalar>::constant(10.0);
+                let c833: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c285;
+                let c834: T = c143 + c832;
+                let c835: T = c144 + c833;
+                let c836: T = c540 * c834;
+                let c837: T = c711 * c835;
+                let c838: T = c836 + c837;
+                let c839: T = c546 * c834;
+                let c840: T = c717 * c835;
+                let c841: T = c839 + c840;
+                let c842: T = c552 * c834;
+                let c843: T = c723 * c835;
+                let c844: T = c842 + c843;
+                let c845: T = c558 * c834;
+                let c846: T = c729 * c835;
+                let c847: T = c845 + c846;
+                let c848: T = c564 * c834;
+                let c849: T = c735 * c835;
+                let c850: T = c848 + c849;
+                let c851: T = c570 * c834;
+                let c852: T = c741 * c835;
+                let c853: T = c851 + c852;
+                let c854: T = c576 * c834;
+                let c855: T = c747 * c835;
+                let c856: T = c854 + c855;
+                let c857: T = c582 * c834;
+                let c858: T = c753 * c835;
+                let c859: T = c857 + c858;
+                let c860: T = c588 * c834;
+                let c861: T = c759 * c835;
+                let c862: T = c860 + c861;
+                let c863: T = c594 * c834;
+                let c864: T = c765 * c835;
+                let c865: T = c863 + c864;
+                let c866: T = c600 * c834;
+                let c867: T = c771 * c835;
+                let c868: T = c866 + c867;
+                let c869: T = c606 * c834;
+                let c870: T = c777 * c835;
+                let c871: T = c869 + c870;
+                let c872: T = c612 * c834;
+                let c873: T = c783 * c835;
+                let c874: T = c872 + c873;
+                let c875: T = c618 * c834;
+                let c876: T = c789 * c835;
+                let c877: T = c875 + c876;
+                let c878: T = c624 * c834;
+                let c879: T = c795 * c835;
+                let c880: T = c878 + c879;
+                let c881: T = c630 * c834;
+                let c882: T = c801 * c835;
+                let c883: T = c881 + c882;
+                let c884: T = c636 * c834;
+                let c885: T = c807 * c835;
+                let c886: T = c884 + c885;
+                let c887: T = c642 * c834;
+                let c888: T = c813 * c835;
+                let c889: T = c887 + c888;
+                let c890: T = c648 * c834;
+                let c891: T = c819 * c835;
+                let c892: T = c890 + c891;
+                let c893: T = c654 * c834;
+                let c894: T = c825 * c835;
+                let c895: T = c893 + c894;
+                let c896: T = c660 * c834;
+                let c897: T = c831 * c835;
+                let c898: T = c896 + c897;
+                let c899: T = c389 + c838;
+                let c900: T = c397 + c841;
+                let c901: T = c401 + c844;
+                let c902: T = c409 + c847;
+                let c903: T = c413 + c850;
+                let c904: T = c417 + c853;
+                let c905: T = c425 + c856;
+                let c906: T = c429 + c859;
+                let c907: T = c433 + c862;
+                let c908: T = c437 + c865;
+                let c909: T = c445 + c868;
+                let c910: T = c449 + c871;
+                let c911: T = c453 + c874;
+                let c912: T = c457 + c877;
+                let c913: T = c461 + c880;
+                let c914: T = c469 + c883;
+                let c915: T = c473 + c886;
+                let c916: T = c477 + c889;
+                let c917: T = c481 + c892;
+                let c918: T = c485 + c895;
+                let c919: T = c489 + c898;
+                self.sens[0usize][0usize] = c148;
+                self.sens[0usize][1usize] = c152;
+                self.sens[0usize][2usize] = c156;
+                self.sens[0usize][3usize] = c160;
+                self.sens[0usize][4usize] = c164;
+                self.sens[0usize][5usize] = c168;
+                self.sens[1usize][0usize] = c172;
+                self.sens[1usize][1usize] = c176;
+                self.sens[1usize][2usize] = c180;
+                self.sens[1usize][3usize] = c184;
+                self.sens[1usize][4usize] = c188;
+                self.sens[1usize][5usize] = c192;
+                self.sens[2usize][0usize] = c19;
+                self.sens[2usize][1usize] = c194;
+                self.sens[2usize][2usize] = c21;
+                self.sens[2usize][3usize] = c196;
+                self.sens[2usize][4usize] = c23;
+                self.sens[2usize][5usize] = c198;
+                self.curv[0usize][0usize] = c540;
+                self.curv[0usize][1usize] = c546;
+                self.curv[0usize][2usize] = c552;
+                self.curv[0usize][3usize] = c558;
+                self.curv[0usize][4usize] = c564;
+                self.curv[0usize][5usize] = c570;
+                self.curv[0usize][6usize] = c576;
+                self.curv[0usize][7usize] = c582;
+                self.curv[0usize][8usize] = c588;
+                self.curv[0usize][9usize] = c594;
+                self.curv[0usize][10usize] = c600;
+                self.curv[0usize][11usize] = c606;
+                self.curv[0usize][12usize] = c612;
+                self.curv[0usize][13usize] = c618;
+                self.curv[0usize][14usize] = c624;
+                self.curv[0usize][15usize] = c630;
+                self.curv[0usize][16usize] = c636;
+                self.curv[0usize][17usize] = c642;
+                self.curv[0usize][18usize] = c648;
+                self.curv[0usize][19usize] = c654;
+                self.curv[0usize][20usize] = c660;
+                self.curv[1usize][0usize] = c711;
+                self.curv[1usize][1usize] = c717;
+                self.curv[1usize][2usize] = c723;
+                self.curv[1usize][3usize] = c729;
+                self.curv[1usize][4usize] = c735;
+                self.curv[1usize][5usize] = c741;
+                self.curv[1usize][6usize] = c747;
+                self.curv[1usize][7usize] = c753;
+                self.curv[1usize][8usize] = c759;
+                self.curv[1usize][9usize] = c765;
+                self.curv[1usize][10usize] = c771;
+                self.curv[1usize][11usize] = c777;
+                self.curv[1usize][12usize] = c783;
+                self.curv[1usize][13usize] = c789;
+                self.curv[1usize][14usize] = c795;
+                self.curv[1usize][15usize] = c801;
+                self.curv[1usize][16usize] = c807;
+                self.curv[1usize][17usize] = c813;
+                self.curv[1usize][18usize] = c819;
+                self.curv[1usize][19usize] = c825;
+                self.curv[1usize][20usize] = c831;
+                self.curv[2usize][0usize] = c94;
+                self.curv[2usize][1usize] = c95;
+                self.curv[2usize][2usize] = c96;
+                self.curv[2usize][3usize] = c97;
+                self.curv[2usize][4usize] = c98;
+                self.curv[2usize][5usize] = c99;
+                self.curv[2usize][6usize] = c100;
+                self.curv[2usize][7usize] = c101;
+                self.curv[2usize][8usize] = c102;
+                self.curv[2usize][9usize] = c103;
+                self.curv[2usize][10usize] = c104;
+                self.curv[2usize][11usize] = c105;
+                self.curv[2usize][12usize] = c106;
+                self.curv[2usize][13usize] = c107;
+                self.curv[2usize][14usize] = c108;
+                self.curv[2usize][15usize] = c109;
+                self.curv[2usize][16usize] = c110;
+                self.curv[2usize][17usize] = c111;
+                self.curv[2usize][18usize] = c112;
+                self.curv[2usize][19usize] = c113;
+                self.curv[2usize][20usize] = c114;
+                self.hsum[0usize][0usize] = c899;
+                self.hsum[1usize][0usize] = c900;
+                self.hsum[1usize][1usize] = c901;
+                self.hsum[2usize][0usize] = c902;
+                self.hsum[2usize][1usize] = c903;
+                self.hsum[2usize][2usize] = c904;
+                self.hsum[3usize][0usize] = c905;
+                self.hsum[3usize][1usize] = c906;
+                self.hsum[3usize][2usize] = c907;
+                self.hsum[3usize][3usize] = c908;
+                self.hsum[4usize][0usize] = c909;
+                self.hsum[4usize][1usize] = c910;
+                self.hsum[4usize][2usize] = c911;
+                self.hsum[4usize][3usize] = c912;
+                self.hsum[4usize][4usize] = c913;
+                self.hsum[5usize][0usize] = c914;
+                self.hsum[5usize][1usize] = c915;
+                self.hsum[5usize][2usize] = c916;
+                self.hsum[5usize][3usize] = c917;
+                self.hsum[5usize][4usize] = c918;
+                self.hsum[5usize][5usize] = c919;
+                self.gsum[0usize] = c385;
+                self.gsum[1usize] = c393;
+                self.gsum[2usize] = c405;
+                self.gsum[3usize] = c421;
+                self.gsum[4usize] = c441;
+                self.gsum[5usize] = c465;
             }
-            self.hsum[0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.4);
-            self.hsum[1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-            self.hsum[1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.4);
-            self.hsum[2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            self.hsum[2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-            self.hsum[2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.4);
-            self.hsum[3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-            self.hsum[3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            self.hsum[3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-            self.hsum[3usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.4);
-            self.hsum[4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-            self.hsum[4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-            self.hsum[4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            self.hsum[4usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-            self.hsum[4usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
-                0.30000000000000004,
-            );
-            self.hsum[5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-            self.hsum[5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-            self.hsum[5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-            self.hsum[5usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            self.hsum[5usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-            self.hsum[5usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
-                0.30000000000000004,
-            );
-            self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 3usize];
-            self.curv = [[<T as ::mpc_runtime::Real>::ZERO; 21usize]; 3usize];
-            for k in 0..14usize {
+        }
+        {
+            let k: usize = 14usize;
+            {
                 {
                     let c7: T = self.sens[0usize][0usize];
                     let c8: T = self.sens[0usize][1usize];
@@ -7766,1301 +8493,58 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
                     self.gsum[5usize] = c465;
                 }
             }
-            {
-                let k: usize = 14usize;
-                {
-                    {
-                        let c7: T = self.sens[0usize][0usize];
-                        let c8: T = self.sens[0usize][1usize];
-                        let c9: T = self.sens[0usize][2usize];
-                        let c10: T = self.sens[0usize][3usize];
-                        let c11: T = self.sens[0usize][4usize];
-                        let c12: T = self.sens[0usize][5usize];
-                        let c13: T = self.sens[1usize][0usize];
-                        let c14: T = self.sens[1usize][1usize];
-                        let c15: T = self.sens[1usize][2usize];
-                        let c16: T = self.sens[1usize][3usize];
-                        let c17: T = self.sens[1usize][4usize];
-                        let c18: T = self.sens[1usize][5usize];
-                        let c19: T = self.sens[2usize][0usize];
-                        let c20: T = self.sens[2usize][1usize];
-                        let c21: T = self.sens[2usize][2usize];
-                        let c22: T = self.sens[2usize][3usize];
-                        let c23: T = self.sens[2usize][4usize];
-                        let c24: T = self.sens[2usize][5usize];
-                        let c25: T = self.hsum[0usize][0usize];
-                        let c26: T = self.hsum[1usize][0usize];
-                        let c27: T = self.hsum[1usize][1usize];
-                        let c28: T = self.hsum[2usize][0usize];
-                        let c29: T = self.hsum[2usize][1usize];
-                        let c30: T = self.hsum[2usize][2usize];
-                        let c31: T = self.hsum[3usize][0usize];
-                        let c32: T = self.hsum[3usize][1usize];
-                        let c33: T = self.hsum[3usize][2usize];
-                        let c34: T = self.hsum[3usize][3usize];
-                        let c35: T = self.hsum[4usize][0usize];
-                        let c36: T = self.hsum[4usize][1usize];
-                        let c37: T = self.hsum[4usize][2usize];
-                        let c38: T = self.hsum[4usize][3usize];
-                        let c39: T = self.hsum[4usize][4usize];
-                        let c40: T = self.hsum[5usize][0usize];
-                        let c41: T = self.hsum[5usize][1usize];
-                        let c42: T = self.hsum[5usize][2usize];
-                        let c43: T = self.hsum[5usize][3usize];
-                        let c44: T = self.hsum[5usize][4usize];
-                        let c45: T = self.hsum[5usize][5usize];
-                        let c46: T = self.gsum[0usize];
-                        let c47: T = self.gsum[1usize];
-                        let c48: T = self.gsum[2usize];
-                        let c49: T = self.gsum[3usize];
-                        let c50: T = self.gsum[4usize];
-                        let c51: T = self.gsum[5usize];
-                        let c52: T = self.curv[0usize][0usize];
-                        let c53: T = self.curv[0usize][1usize];
-                        let c54: T = self.curv[0usize][2usize];
-                        let c55: T = self.curv[0usize][3usize];
-                        let c56: T = self.curv[0usize][4usize];
-                        let c57: T = self.curv[0usize][5usize];
-                        let c58: T = self.curv[0usize][6usize];
-                        let c59: T = self.curv[0usize][7usize];
-                        let c60: T = self.curv[0usize][8usize];
-                        let c61: T = self.curv[0usize][9usize];
-                        let c62: T = self.curv[0usize][10usize];
-                        let c63: T = self.curv[0usize][11usize];
-                        let c64: T = self.curv[0usize][12usize];
-                        let c65: T = self.curv[0usize][13usize];
-                        let c66: T = self.curv[0usize][14usize];
-                        let c67: T = self.curv[0usize][15usize];
-                        let c68: T = self.curv[0usize][16usize];
-                        let c69: T = self.curv[0usize][17usize];
-                        let c70: T = self.curv[0usize][18usize];
-                        let c71: T = self.curv[0usize][19usize];
-                        let c72: T = self.curv[0usize][20usize];
-                        let c73: T = self.curv[1usize][0usize];
-                        let c74: T = self.curv[1usize][1usize];
-                        let c75: T = self.curv[1usize][2usize];
-                        let c76: T = self.curv[1usize][3usize];
-                        let c77: T = self.curv[1usize][4usize];
-                        let c78: T = self.curv[1usize][5usize];
-                        let c79: T = self.curv[1usize][6usize];
-                        let c80: T = self.curv[1usize][7usize];
-                        let c81: T = self.curv[1usize][8usize];
-                        let c82: T = self.curv[1usize][9usize];
-                        let c83: T = self.curv[1usize][10usize];
-                        let c84: T = self.curv[1usize][11usize];
-                        let c85: T = self.curv[1usize][12usize];
-                        let c86: T = self.curv[1usize][13usize];
-                        let c87: T = self.curv[1usize][14usize];
-                        let c88: T = self.curv[1usize][15usize];
-                        let c89: T = self.curv[1usize][16usize];
-                        let c90: T = self.curv[1usize][17usize];
-                        let c91: T = self.curv[1usize][18usize];
-                        let c92: T = self.curv[1usize][19usize];
-                        let c93: T = self.curv[1usize][20usize];
-                        let c94: T = self.curv[2usize][0usize];
-                        let c95: T = self.curv[2usize][1usize];
-                        let c96: T = self.curv[2usize][2usize];
-                        let c97: T = self.curv[2usize][3usize];
-                        let c98: T = self.curv[2usize][4usize];
-                        let c99: T = self.curv[2usize][5usize];
-                        let c100: T = self.curv[2usize][6usize];
-                        let c101: T = self.curv[2usize][7usize];
-                        let c102: T = self.curv[2usize][8usize];
-                        let c103: T = self.curv[2usize][9usize];
-                        let c104: T = self.curv[2usize][10usize];
-                        let c105: T = self.curv[2usize][11usize];
-                        let c106: T = self.curv[2usize][12usize];
-                        let c107: T = self.curv[2usize][13usize];
-                        let c108: T = self.curv[2usize][14usize];
-                        let c109: T = self.curv[2usize][15usize];
-                        let c110: T = self.curv[2usize][16usize];
-                        let c111: T = self.curv[2usize][17usize];
-                        let c112: T = self.curv[2usize][18usize];
-                        let c113: T = self.curv[2usize][19usize];
-                        let c114: T = self.curv[2usize][20usize];
-                        let c115: T = if k.min(2usize) == 0usize {
-                            <T as ::mpc_runtime::Real>::ONE
-                        } else {
-                            <T as ::mpc_runtime::Real>::ZERO
-                        };
-                        let c116: T = if k.min(2usize) == 1usize {
-                            <T as ::mpc_runtime::Real>::ONE
-                        } else {
-                            <T as ::mpc_runtime::Real>::ZERO
-                        };
-                        let c117: T = if k.min(2usize) == 2usize {
-                            <T as ::mpc_runtime::Real>::ONE
-                        } else {
-                            <T as ::mpc_runtime::Real>::ZERO
-                        };
-                        let c119: T = self.jac[k][0usize];
-                        let c120: T = self.jac[k][1usize];
-                        let c121: T = self.jac[k][2usize];
-                        let c122: T = self.jac[k][3usize];
-                        let c123: T = self.jac[k][4usize];
-                        let c124: T = self.jac[k][5usize];
-                        let c126: T = self.obs[k][0usize];
-                        let c127: T = self.obs[k][1usize];
-                        let c128: T = reference.track[k][0usize];
-                        let c129: T = reference.track[k][1usize];
-                        let c130: T = self.jac[k][6usize];
-                        let c131: T = self.jac[k][7usize];
-                        let c132: T = self.jac[k][8usize];
-                        let c133: T = self.jac[k][9usize];
-                        let c134: T = self.jac[k][10usize];
-                        let c135: T = self.jac[k][11usize];
-                        let c136: T = self.jac[k][12usize];
-                        let c137: T = self.jac[k][13usize];
-                        let c138: T = self.jac[k][14usize];
-                        let c139: T = self.jac[k][15usize];
-                        let c140: T = self.pen0_h[k][0usize];
-                        let c141: T = self.pen0_h[k][1usize];
-                        let c142: T = self.pen0_h[k][2usize];
-                        let c143: T = self.pen0_g[k][0usize];
-                        let c144: T = self.pen0_g[k][1usize];
-                        let c145: T = c19 * c119;
-                        let c146: T = c7 + c145;
-                        let c147: T = c115 * c121;
-                        let c148: T = c146 + c147;
-                        let c149: T = c20 * c119;
-                        let c150: T = c8 + c149;
-                        let c151: T = c115 * c122;
-                        let c152: T = c150 + c151;
-                        let c153: T = c21 * c119;
-                        let c154: T = c9 + c153;
-                        let c155: T = c116 * c121;
-                        let c156: T = c154 + c155;
-                        let c157: T = c22 * c119;
-                        let c158: T = c10 + c157;
-                        let c159: T = c116 * c122;
-                        let c160: T = c158 + c159;
-                        let c161: T = c23 * c119;
-                        let c162: T = c11 + c161;
-                        let c163: T = c117 * c121;
-                        let c164: T = c162 + c163;
-                        let c165: T = c24 * c119;
-                        let c166: T = c12 + c165;
-                        let c167: T = c117 * c122;
-                        let c168: T = c166 + c167;
-                        let c169: T = c19 * c120;
-                        let c170: T = c13 + c169;
-                        let c171: T = c115 * c123;
-                        let c172: T = c170 + c171;
-                        let c173: T = c20 * c120;
-                        let c174: T = c14 + c173;
-                        let c175: T = c115 * c124;
-                        let c176: T = c174 + c175;
-                        let c177: T = c21 * c120;
-                        let c178: T = c15 + c177;
-                        let c179: T = c116 * c123;
-                        let c180: T = c178 + c179;
-                        let c181: T = c22 * c120;
-                        let c182: T = c16 + c181;
-                        let c183: T = c116 * c124;
-                        let c184: T = c182 + c183;
-                        let c185: T = c23 * c120;
-                        let c186: T = c17 + c185;
-                        let c187: T = c117 * c123;
-                        let c188: T = c186 + c187;
-                        let c189: T = c24 * c120;
-                        let c190: T = c18 + c189;
-                        let c191: T = c117 * c124;
-                        let c192: T = c190 + c191;
-                        let c193: T = c115 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-                        let c194: T = c20 + c193;
-                        let c195: T = c116 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-                        let c196: T = c22 + c195;
-                        let c197: T = c117 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-                        let c198: T = c24 + c197;
-                        let c223: T = c126 - c128;
-                        let c225: T = c148
-                            * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                        let c226: T = c223 * c225;
-                        let c227: T = c46 + c226;
-                        let c228: T = c148 * c225;
-                        let c229: T = c25 + c228;
-                        let c230: T = c152
-                            * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                        let c231: T = c223 * c230;
-                        let c232: T = c47 + c231;
-                        let c233: T = c148 * c230;
-                        let c234: T = c26 + c233;
-                        let c235: T = c152 * c230;
-                        let c236: T = c27 + c235;
-                        let c237: T = c156
-                            * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                        let c238: T = c223 * c237;
-                        let c239: T = c48 + c238;
-                        let c240: T = c148 * c237;
-                        let c241: T = c28 + c240;
-                        let c242: T = c152 * c237;
-                        let c243: T = c29 + c242;
-                        let c244: T = c156 * c237;
-                        let c245: T = c30 + c244;
-                        let c246: T = c160
-                            * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                        let c247: T = c223 * c246;
-                        let c248: T = c49 + c247;
-                        let c249: T = c148 * c246;
-                        let c250: T = c31 + c249;
-                        let c251: T = c152 * c246;
-                        let c252: T = c32 + c251;
-                        let c253: T = c156 * c246;
-                        let c254: T = c33 + c253;
-                        let c255: T = c160 * c246;
-                        let c256: T = c34 + c255;
-                        let c257: T = c164
-                            * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                        let c258: T = c223 * c257;
-                        let c259: T = c50 + c258;
-                        let c260: T = c148 * c257;
-                        let c261: T = c35 + c260;
-                        let c262: T = c152 * c257;
-                        let c263: T = c36 + c262;
-                        let c264: T = c156 * c257;
-                        let c265: T = c37 + c264;
-                        let c266: T = c160 * c257;
-                        let c267: T = c38 + c266;
-                        let c268: T = c164 * c257;
-                        let c269: T = c39 + c268;
-                        let c270: T = c168
-                            * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                        let c271: T = c223 * c270;
-                        let c272: T = c51 + c271;
-                        let c273: T = c148 * c270;
-                        let c274: T = c40 + c273;
-                        let c275: T = c152 * c270;
-                        let c276: T = c41 + c275;
-                        let c277: T = c156 * c270;
-                        let c278: T = c42 + c277;
-                        let c279: T = c160 * c270;
-                        let c280: T = c43 + c279;
-                        let c281: T = c164 * c270;
-                        let c282: T = c44 + c281;
-                        let c283: T = c168 * c270;
-                        let c284: T = c45 + c283;
-                        let c285: T = c127 - c129;
-                        let c286: T = c172
-                            * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                        let c287: T = c285 * c286;
-                        let c288: T = c227 + c287;
-                        let c289: T = c172 * c286;
-                        let c290: T = c229 + c289;
-                        let c291: T = c176
-                            * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                        let c292: T = c285 * c291;
-                        let c293: T = c232 + c292;
-                        let c294: T = c172 * c291;
-                        let c295: T = c234 + c294;
-                        let c296: T = c176 * c291;
-                        let c297: T = c236 + c296;
-                        let c298: T = c180
-                            * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                        let c299: T = c285 * c298;
-                        let c300: T = c239 + c299;
-                        let c301: T = c172 * c298;
-                        let c302: T = c241 + c301;
-                        let c303: T = c176 * c298;
-                        let c304: T = c243 + c303;
-                        let c305: T = c180 * c298;
-                        let c306: T = c245 + c305;
-                        let c307: T = c184
-                            * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                        let c308: T = c285 * c307;
-                        let c309: T = c248 + c308;
-                        let c310: T = c172 * c307;
-                        let c311: T = c250 + c310;
-                        let c312: T = c176 * c307;
-                        let c313: T = c252 + c312;
-                        let c314: T = c180 * c307;
-                        let c315: T = c254 + c314;
-                        let c316: T = c184 * c307;
-                        let c317: T = c256 + c316;
-                        let c318: T = c188
-                            * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                        let c319: T = c285 * c318;
-                        let c320: T = c259 + c319;
-                        let c321: T = c172 * c318;
-                        let c322: T = c261 + c321;
-                        let c323: T = c176 * c318;
-                        let c324: T = c263 + c323;
-                        let c325: T = c180 * c318;
-                        let c326: T = c265 + c325;
-                        let c327: T = c184 * c318;
-                        let c328: T = c267 + c327;
-                        let c329: T = c188 * c318;
-                        let c330: T = c269 + c329;
-                        let c331: T = c192
-                            * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                        let c332: T = c285 * c331;
-                        let c333: T = c272 + c332;
-                        let c334: T = c172 * c331;
-                        let c335: T = c274 + c334;
-                        let c336: T = c176 * c331;
-                        let c337: T = c276 + c336;
-                        let c338: T = c180 * c331;
-                        let c339: T = c278 + c338;
-                        let c340: T = c184 * c331;
-                        let c341: T = c280 + c340;
-                        let c342: T = c188 * c331;
-                        let c343: T = c282 + c342;
-                        let c344: T = c192 * c331;
-                        let c345: T = c284 + c344;
-                        let c346: T = c140 * c148;
-                        let c347: T = c141 * c172;
-                        let c348: T = c346 + c347;
-                        let c349: T = c140 * c152;
-                        let c350: T = c141 * c176;
-                        let c351: T = c349 + c350;
-                        let c352: T = c140 * c156;
-                        let c353: T = c141 * c180;
-                        let c354: T = c352 + c353;
-                        let c355: T = c140 * c160;
-                        let c356: T = c141 * c184;
-                        let c357: T = c355 + c356;
-                        let c358: T = c140 * c164;
-                        let c359: T = c141 * c188;
-                        let c360: T = c358 + c359;
-                        let c361: T = c140 * c168;
-                        let c362: T = c141 * c192;
-                        let c363: T = c361 + c362;
-                        let c364: T = c141 * c148;
-                        let c365: T = c142 * c172;
-                        let c366: T = c364 + c365;
-                        let c367: T = c141 * c152;
-                        let c368: T = c142 * c176;
-                        let c369: T = c367 + c368;
-                        let c370: T = c141 * c156;
-                        let c371: T = c142 * c180;
-                        let c372: T = c370 + c371;
-                        let c373: T = c141 * c160;
-                        let c374: T = c142 * c184;
-                        let c375: T = c373 + c374;
-                        let c376: T = c141 * c164;
-                        let c377: T = c142 * c188;
-                        let c378: T = c376 + c377;
-                        let c379: T = c141 * c168;
-                        let c380: T = c142 * c192;
-                        let c381: T = c379 + c380;
-                        let c382: T = c143 * c148;
-                        let c383: T = c288 + c382;
-                        let c384: T = c144 * c172;
-                        let c385: T = c383 + c384;
-                        let c386: T = c148 * c348;
-                        let c387: T = c290 + c386;
-                        let c388: T = c172 * c366;
-                        let c389: T = c387 + c388;
-                        let c390: T = c143 * c152;
-                        let c391: T = c293 + c390;
-                        let c392: T = c144 * c176;
-                        let c393: T = c391 + c392;
-                        let c394: T = c152 * c348;
-                        let c395: T = c295 + c394;
-                        let c396: T = c176 * c366;
-                        let c397: T = c395 + c396;
-                        let c398: T = c152 * c351;
-                        let c399: T = c297 + c398;
-                        let c400: T = c176 * c369;
-                        let c401: T = c399 + c400;
-                        let c402: T = c143 * c156;
-                        let c403: T = c300 + c402;
-                        let c404: T = c144 * c180;
-                        let c405: T = c403 + c404;
-                        let c406: T = c156 * c348;
-                        let c407: T = c302 + c406;
-                        let c408: T = c180 * c366;
-                        let c409: T = c407 + c408;
-                        let c410: T = c156 * c351;
-                        let c411: T = c304 + c410;
-                        let c412: T = c180 * c369;
-                        let c413: T = c411 + c412;
-                        let c414: T = c156 * c354;
-                        let c415: T = c306 + c414;
-                        let c416: T = c180 * c372;
-                        let c417: T = c415 + c416;
-                        let c418: T = c143 * c160;
-                        let c419: T = c309 + c418;
-                        let c420: T = c144 * c184;
-                        let c421: T = c419 + c420;
-                        let c422: T = c160 * c348;
-                        let c423: T = c311 + c422;
-                        let c424: T = c184 * c366;
-                        let c425: T = c423 + c424;
-                        let c426: T = c160 * c351;
-                        let c427: T = c313 + c426;
-                        let c428: T = c184 * c369;
-                        let c429: T = c427 + c428;
-                        let c430: T = c160 * c354;
-                        let c431: T = c315 + c430;
-                        let c432: T = c184 * c372;
-                        let c433: T = c431 + c432;
-                        let c434: T = c160 * c357;
-                        let c435: T = c317 + c434;
-                        let c436: T = c184 * c375;
-                        let c437: T = c435 + c436;
-                        let c438: T = c143 * c164;
-                        let c439: T = c320 + c438;
-                        let c440: T = c144 * c188;
-                        let c441: T = c439 + c440;
-                        let c442: T = c164 * c348;
-                        let c443: T = c322 + c442;
-                        let c444: T = c188 * c366;
-                        let c445: T = c443 + c444;
-                        let c446: T = c164 * c351;
-                        let c447: T = c324 + c446;
-                        let c448: T = c188 * c369;
-                        let c449: T = c447 + c448;
-                        let c450: T = c164 * c354;
-                        let c451: T = c326 + c450;
-                        let c452: T = c188 * c372;
-                        let c453: T = c451 + c452;
-                        let c454: T = c164 * c357;
-                        let c455: T = c328 + c454;
-                        let c456: T = c188 * c375;
-                        let c457: T = c455 + c456;
-                        let c458: T = c164 * c360;
-                        let c459: T = c330 + c458;
-                        let c460: T = c188 * c378;
-                        let c461: T = c459 + c460;
-                        let c462: T = c143 * c168;
-                        let c463: T = c333 + c462;
-                        let c464: T = c144 * c192;
-                        let c465: T = c463 + c464;
-                        let c466: T = c168 * c348;
-                        let c467: T = c335 + c466;
-                        let c468: T = c192 * c366;
-                        let c469: T = c467 + c468;
-                        let c470: T = c168 * c351;
-                        let c471: T = c337 + c470;
-                        let c472: T = c192 * c369;
-                        let c473: T = c471 + c472;
-                        let c474: T = c168 * c354;
-                        let c475: T = c339 + c474;
-                        let c476: T = c192 * c372;
-                        let c477: T = c475 + c476;
-                        let c478: T = c168 * c357;
-                        let c479: T = c341 + c478;
-                        let c480: T = c192 * c375;
-                        let c481: T = c479 + c480;
-                        let c482: T = c168 * c360;
-                        let c483: T = c343 + c482;
-                        let c484: T = c192 * c378;
-                        let c485: T = c483 + c484;
-                        let c486: T = c168 * c363;
-                        let c487: T = c345 + c486;
-                        let c488: T = c192 * c381;
-                        let c489: T = c487 + c488;
-                        let c490: T = c19 * c130;
-                        let c491: T = c115 * c131;
-                        let c492: T = c490 + c491;
-                        let c493: T = c20 * c130;
-                        let c494: T = c115 * c132;
-                        let c495: T = c493 + c494;
-                        let c496: T = c21 * c130;
-                        let c497: T = c116 * c131;
-                        let c498: T = c496 + c497;
-                        let c499: T = c22 * c130;
-                        let c500: T = c116 * c132;
-                        let c501: T = c499 + c500;
-                        let c502: T = c23 * c130;
-                        let c503: T = c117 * c131;
-                        let c504: T = c502 + c503;
-                        let c505: T = c24 * c130;
-                        let c506: T = c117 * c132;
-                        let c507: T = c505 + c506;
-                        let c508: T = c19 * c131;
-                        let c509: T = c20 * c131;
-                        let c510: T = c115 * c133;
-                        let c511: T = c509 + c510;
-                        let c512: T = c21 * c131;
-                        let c513: T = c22 * c131;
-                        let c514: T = c116 * c133;
-                        let c515: T = c513 + c514;
-                        let c516: T = c23 * c131;
-                        let c518: T = c117 * c133;
-                        let c520: T = c19 * c132;
-                        let c521: T = c510 + c520;
-                        let c522: T = c20 * c132;
-                        let c523: T = c115 * c134;
-                        let c524: T = c522 + c523;
-                        let c525: T = c21 * c132;
-                        let c526: T = c514 + c525;
-                        let c527: T = c22 * c132;
-                        let c528: T = c116 * c134;
-                        let c529: T = c527 + c528;
-                        let c530: T = c23 * c132;
-                        let c531: T = c518 + c530;
-                        let c532: T = c24 * c132;
-                        let c533: T = c117 * c134;
-                        let c534: T = c532 + c533;
-                        let c535: T = c94 * c119;
-                        let c536: T = c52 + c535;
-                        let c537: T = c19 * c492;
-                        let c538: T = c536 + c537;
-                        let c539: T = c115 * c508;
-                        let c540: T = c538 + c539;
-                        let c541: T = c95 * c119;
-                        let c542: T = c53 + c541;
-                        let c543: T = c20 * c492;
-                        let c544: T = c542 + c543;
-                        let c545: T = c115 * c521;
-                        let c546: T = c544 + c545;
-                        let c547: T = c96 * c119;
-                        let c548: T = c54 + c547;
-                        let c549: T = c20 * c495;
-                        let c550: T = c548 + c549;
-                        let c551: T = c115 * c524;
-                        let c552: T = c550 + c551;
-                        let c553: T = c97 * c119;
-                        let c554: T = c55 + c553;
-                        let c555: T = c21 * c492;
-                        let c556: T = c554 + c555;
-                        let c557: T = c116 * c508;
-                        let c558: T = c556 + c557;
-                        let c559: T = c98 * c119;
-                        let c560: T = c56 + c559;
-                        let c561: T = c21 * c495;
-                        let c562: T = c560 + c561;
-                        let c563: T = c116 * c511;
-                        let c564: T = c562 + c563;
-                        let c565: T = c99 * c119;
-                        let c566: T = c57 + c565;
-                        let c567: T = c21 * c498;
-                        let c568: T = c566 + c567;
-                        let c569: T = c116 * c512;
-                        let c570: T = c568 + c569;
-                        let c571: T = c100 * c119;
-                        let c572: T = c58 + c571;
-                        let c573: T = c22 * c492;
-                        let c574: T = c572 + c573;
-                        let c575: T = c116 * c521;
-                        let c576: T = c574 + c575;
-                        let c577: T = c101 * c119;
-                        let c578: T = c59 + c577;
-                        let c579: T = c22 * c495;
-                        let c580: T = c578 + c579;
-                        let c581: T = c116 * c524;
-                        let c582: T = c580 + c581;
-                        let c583: T = c102 * c119;
-                        let c584: T = c60 + c583;
-                        let c585: T = c22 * c498;
-                        let c586: T = c584 + c585;
-                        let c587: T = c116 * c526;
-                        let c588: T = c586 + c587;
-                        let c589: T = c103 * c119;
-                        let c590: T = c61 + c589;
-                        let c591: T = c22 * c501;
-                        let c592: T = c590 + c591;
-                        let c593: T = c116 * c529;
-                        let c594: T = c592 + c593;
-                        let c595: T = c104 * c119;
-                        let c596: T = c62 + c595;
-                        let c597: T = c23 * c492;
-                        let c598: T = c596 + c597;
-                        let c599: T = c117 * c508;
-                        let c600: T = c598 + c599;
-                        let c601: T = c105 * c119;
-                        let c602: T = c63 + c601;
-                        let c603: T = c23 * c495;
-                        let c604: T = c602 + c603;
-                        let c605: T = c117 * c511;
-                        let c606: T = c604 + c605;
-                        let c607: T = c106 * c119;
-                        let c608: T = c64 + c607;
-                        let c609: T = c23 * c498;
-                        let c610: T = c608 + c609;
-                        let c611: T = c117 * c512;
-                        let c612: T = c610 + c611;
-                        let c613: T = c107 * c119;
-                        let c614: T = c65 + c613;
-                        let c615: T = c23 * c501;
-                        let c616: T = c614 + c615;
-                        let c617: T = c117 * c515;
-                        let c618: T = c616 + c617;
-                        let c619: T = c108 * c119;
-                        let c620: T = c66 + c619;
-                        let c621: T = c23 * c504;
-                        let c622: T = c620 + c621;
-                        let c623: T = c117 * c516;
-                        let c624: T = c622 + c623;
-                        let c625: T = c109 * c119;
-                        let c626: T = c67 + c625;
-                        let c627: T = c24 * c492;
-                        let c628: T = c626 + c627;
-                        let c629: T = c117 * c521;
-                        let c630: T = c628 + c629;
-                        let c631: T = c110 * c119;
-                        let c632: T = c68 + c631;
-                        let c633: T = c24 * c495;
-                        let c634: T = c632 + c633;
-                        let c635: T = c117 * c524;
-                        let c636: T = c634 + c635;
-                        let c637: T = c111 * c119;
-                        let c638: T = c69 + c637;
-                        let c639: T = c24 * c498;
-                        let c640: T = c638 + c639;
-                        let c641: T = c117 * c526;
-                        let c642: T = c640 + c641;
-                        let c643: T = c112 * c119;
-                        let c644: T = c70 + c643;
-                        let c645: T = c24 * c501;
-                        let c646: T = c644 + c645;
-                        let c647: T = c117 * c529;
-                        let c648: T = c646 + c647;
-                        let c649: T = c113 * c119;
-                        let c650: T = c71 + c649;
-                        let c651: T = c24 * c504;
-                        let c652: T = c650 + c651;
-                        let c653: T = c117 * c531;
-                        let c654: T = c652 + c653;
-                        let c655: T = c114 * c119;
-                        let c656: T = c72 + c655;
-                        let c657: T = c24 * c507;
-                        let c658: T = c656 + c657;
-                        let c659: T = c117 * c534;
-                        let c660: T = c658 + c659;
-                        let c661: T = c19 * c135;
-                        let c662: T = c115 * c136;
-                        let c663: T = c661 + c662;
-                        let c664: T = c20 * c135;
-                        let c665: T = c115 * c137;
-                        let c666: T = c664 + c665;
-                        let c667: T = c21 * c135;
-                        let c668: T = c116 * c136;
-                        let c669: T = c667 + c668;
-                        let c670: T = c22 * c135;
-                        let c671: T = c116 * c137;
-                        let c672: T = c670 + c671;
-                        let c673: T = c23 * c135;
-                        let c674: T = c117 * c136;
-                        let c675: T = c673 + c674;
-                        let c676: T = c24 * c135;
-                        let c677: T = c117 * c137;
-                        let c678: T = c676 + c677;
-                        let c679: T = c19 * c136;
-                        let c680: T = c20 * c136;
-                        let c681: T = c115 * c138;
-                        let c682: T = c680 + c681;
-                        let c683: T = c21 * c136;
-                        let c684: T = c22 * c136;
-                        let c685: T = c116 * c138;
-                        let c686: T = c684 + c685;
-                        let c687: T = c23 * c136;
-                        let c689: T = c117 * c138;
-                        let c691: T = c19 * c137;
-                        let c692: T = c681 + c691;
-                        let c693: T = c20 * c137;
-                        let c694: T = c115 * c139;
-                        let c695: T = c693 + c694;
-                        let c696: T = c21 * c137;
-                        let c697: T = c685 + c696;
-                        let c698: T = c22 * c137;
-                        let c699: T = c116 * c139;
-                        let c700: T = c698 + c699;
-                        let c701: T = c23 * c137;
-                        let c702: T = c689 + c701;
-                        let c703: T = c24 * c137;
-                        let c704: T = c117 * c139;
-                        let c705: T = c703 + c704;
-                        let c706: T = c94 * c120;
-                        let c707: T = c73 + c706;
-                        let c708: T = c19 * c663;
-                        let c709: T = c707 + c708;
-                        let c710: T = c115 * c679;
-                        let c711: T = c709 + c710;
-                        let c712: T = c95 * c120;
-                        let c713: T = c74 + c712;
-                        let c714: T = c20 * c663;
-                        let c715: T = c713 + c714;
-                        let c716: T = c115 * c692;
-                        let c717: T = c715 + c716;
-                        let c718: T = c96 * c120;
-                        let c719: T = c75 + c718;
-                        let c720: T = c20 * c666;
-                        let c721: T = c719 + c720;
-                        let c722: T = c115 * c695;
-                        let c723: T = c721 + c722;
-                        let c724: T = c97 * c120;
-                        let c725: T = c76 + c724;
-                        let c726: T = c21 * c663;
-                        let c727: T = c725 + c726;
-                        let c728: T = c116 * c679;
-                        let c729: T = c727 + c728;
-                        let c730: T = c98 * c120;
-                        let c731: T = c77 + c730;
-                        let c732: T = c21 * c666;
-                        let c733: T = c731 + c732;
-                        let c734: T = c116 * c682;
-                        let c735: T = c733 + c734;
-                        let c736: T = c99 * c120;
-                        let c737: T = c78 + c736;
-                        let c738: T = c21 * c669;
-                        let c739: T = c737 + c738;
-                        let c740: T = c116 * c683;
-                        let c741: T = c739 + c740;
-                        let c742: T = c100 * c120;
-                        let c743: T = c79 + c742;
-                        let c744: T = c22 * c663;
-                        let c745: T = c743 + c744;
-                        let c746: T = c116 * c692;
-                        let c747: T = c745 + c746;
-                        let c748: T = c101 * c120;
-                        let c749: T = c80 + c748;
-                        let c750: T = c22 * c666;
-                        let c751: T = c749 + c750;
-                        let c752: T = c116 * c695;
-                        let c753: T = c751 + c752;
-                        let c754: T = c102 * c120;
-                        let c755: T = c81 + c754;
-                        let c756: T = c22 * c669;
-                        let c757: T = c755 + c756;
-                        let c758: T = c116 * c697;
-                        let c759: T = c757 + c758;
-                        let c760: T = c103 * c120;
-                        let c761: T = c82 + c760;
-                        let c762: T = c22 * c672;
-                        let c763: T = c761 + c762;
-                        let c764: T = c116 * c700;
-                        let c765: T = c763 + c764;
-                        let c766: T = c104 * c120;
-                        let c767: T = c83 + c766;
-                        let c768: T = c23 * c663;
-                        let c769: T = c767 + c768;
-                        let c770: T = c117 * c679;
-                        let c771: T = c769 + c770;
-                        let c772: T = c105 * c120;
-                        let c773: T = c84 + c772;
-                        let c774: T = c23 * c666;
-                        let c775: T = c773 + c774;
-                        let c776: T = c117 * c682;
-                        let c777: T = c775 + c776;
-                        let c778: T = c106 * c120;
-                        let c779: T = c85 + c778;
-                        let c780: T = c23 * c669;
-                        let c781: T = c779 + c780;
-                        let c782: T = c117 * c683;
-                        let c783: T = c781 + c782;
-                        let c784: T = c107 * c120;
-                        let c785: T = c86 + c784;
-                        let c786: T = c23 * c672;
-                        let c787: T = c785 + c786;
-                        let c788: T = c117 * c686;
-                        let c789: T = c787 + c788;
-                        let c790: T = c108 * c120;
-                        let c791: T = c87 + c790;
-                        let c792: T = c23 * c675;
-                        let c793: T = c791 + c792;
-                        let c794: T = c117 * c687;
-                        let c795: T = c793 + c794;
-                        let c796: T = c109 * c120;
-                        let c797: T = c88 + c796;
-                        let c798: T = c24 * c663;
-                        let c799: T = c797 + c798;
-                        let c800: T = c117 * c692;
-                        let c801: T = c799 + c800;
-                        let c802: T = c110 * c120;
-                        let c803: T = c89 + c802;
-                        let c804: T = c24 * c666;
-                        let c805: T = c803 + c804;
-                        let c806: T = c117 * c695;
-                        let c807: T = c805 + c806;
-                        let c808: T = c111 * c120;
-                        let c809: T = c90 + c808;
-                        let c810: T = c24 * c669;
-                        let c811: T = c809 + c810;
-                        let c812: T = c117 * c697;
-                        let c813: T = c811 + c812;
-                        let c814: T = c112 * c120;
-                        let c815: T = c91 + c814;
-                        let c816: T = c24 * c672;
-                        let c817: T = c815 + c816;
-                        let c818: T = c117 * c700;
-                        let c819: T = c817 + c818;
-                        let c820: T = c113 * c120;
-                        let c821: T = c92 + c820;
-                        let c822: T = c24 * c675;
-                        let c823: T = c821 + c822;
-                        let c824: T = c117 * c702;
-                        let c825: T = c823 + c824;
-                        let c826: T = c114 * c120;
-                        let c827: T = c93 + c826;
-                        let c828: T = c24 * c678;
-                        let c829: T = c827 + c828;
-                        let c830: T = c117 * c705;
-                        let c831: T = c829 + c830;
-                        let c832: T = c223
-                            * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                        let c833: T = <T as ::mpc_runtime::Scalar>::constant(10.0)
-                            * c285;
-                        let c834: T = c143 + c832;
-                        let c835: T = c144 + c833;
-                        let c836: T = c540 * c834;
-                        let c837: T = c711 * c835;
-                        let c838: T = c836 + c837;
-                        let c839: T = c546 * c834;
-                        let c840: T = c717 * c835;
-                        let c841: T = c839 + c840;
-                        let c842: T = c552 * c834;
-                        let c843: T = c723 * c835;
-                        let c844: T = c842 + c843;
-                        let c845: T = c558 * c834;
-                        let c846: T = c729 * c835;
-                        let c847: T = c845 + c846;
-                        let c848: T = c564 * c834;
-                        let c849: T = c735 * c835;
-                        let c850: T = c848 + c849;
-                        let c851: T = c570 * c834;
-                        let c852: T = c741 * c835;
-                        let c853: T = c851 + c852;
-                        let c854: T = c576 * c834;
-                        let c855: T = c747 * c835;
-                        let c856: T = c854 + c855;
-                        let c857: T = c582 * c834;
-                        let c858: T = c753 * c835;
-                        let c859: T = c857 + c858;
-                        let c860: T = c588 * c834;
-                        let c861: T = c759 * c835;
-                        let c862: T = c860 + c861;
-                        let c863: T = c594 * c834;
-                        let c864: T = c765 * c835;
-                        let c865: T = c863 + c864;
-                        let c866: T = c600 * c834;
-                        let c867: T = c771 * c835;
-                        let c868: T = c866 + c867;
-                        let c869: T = c606 * c834;
-                        let c870: T = c777 * c835;
-                        let c871: T = c869 + c870;
-                        let c872: T = c612 * c834;
-                        let c873: T = c783 * c835;
-                        let c874: T = c872 + c873;
-                        let c875: T = c618 * c834;
-                        let c876: T = c789 * c835;
-                        let c877: T = c875 + c876;
-                        let c878: T = c624 * c834;
-                        let c879: T = c795 * c835;
-                        let c880: T = c878 + c879;
-                        let c881: T = c630 * c834;
-                        let c882: T = c801 * c835;
-                        let c883: T = c881 + c882;
-                        let c884: T = c636 * c834;
-                        let c885: T = c807 * c835;
-                        let c886: T = c884 + c885;
-                        let c887: T = c642 * c834;
-                        let c888: T = c813 * c835;
-                        let c889: T = c887 + c888;
-                        let c890: T = c648 * c834;
-                        let c891: T = c819 * c835;
-                        let c892: T = c890 + c891;
-                        let c893: T = c654 * c834;
-                        let c894: T = c825 * c835;
-                        let c895: T = c893 + c894;
-                        let c896: T = c660 * c834;
-                        let c897: T = c831 * c835;
-                        let c898: T = c896 + c897;
-                        let c899: T = c389 + c838;
-                        let c900: T = c397 + c841;
-                        let c901: T = c401 + c844;
-                        let c902: T = c409 + c847;
-                        let c903: T = c413 + c850;
-                        let c904: T = c417 + c853;
-                        let c905: T = c425 + c856;
-                        let c906: T = c429 + c859;
-                        let c907: T = c433 + c862;
-                        let c908: T = c437 + c865;
-                        let c909: T = c445 + c868;
-                        let c910: T = c449 + c871;
-                        let c911: T = c453 + c874;
-                        let c912: T = c457 + c877;
-                        let c913: T = c461 + c880;
-                        let c914: T = c469 + c883;
-                        let c915: T = c473 + c886;
-                        let c916: T = c477 + c889;
-                        let c917: T = c481 + c892;
-                        let c918: T = c485 + c895;
-                        let c919: T = c489 + c898;
-                        self.sens[0usize][0usize] = c148;
-                        self.sens[0usize][1usize] = c152;
-                        self.sens[0usize][2usize] = c156;
-                        self.sens[0usize][3usize] = c160;
-                        self.sens[0usize][4usize] = c164;
-                        self.sens[0usize][5usize] = c168;
-                        self.sens[1usize][0usize] = c172;
-                        self.sens[1usize][1usize] = c176;
-                        self.sens[1usize][2usize] = c180;
-                        self.sens[1usize][3usize] = c184;
-                        self.sens[1usize][4usize] = c188;
-                        self.sens[1usize][5usize] = c192;
-                        self.sens[2usize][0usize] = c19;
-                        self.sens[2usize][1usize] = c194;
-                        self.sens[2usize][2usize] = c21;
-                        self.sens[2usize][3usize] = c196;
-                        self.sens[2usize][4usize] = c23;
-                        self.sens[2usize][5usize] = c198;
-                        self.curv[0usize][0usize] = c540;
-                        self.curv[0usize][1usize] = c546;
-                        self.curv[0usize][2usize] = c552;
-                        self.curv[0usize][3usize] = c558;
-                        self.curv[0usize][4usize] = c564;
-                        self.curv[0usize][5usize] = c570;
-                        self.curv[0usize][6usize] = c576;
-                        self.curv[0usize][7usize] = c582;
-                        self.curv[0usize][8usize] = c588;
-                        self.curv[0usize][9usize] = c594;
-                        self.curv[0usize][10usize] = c600;
-                        self.curv[0usize][11usize] = c606;
-                        self.curv[0usize][12usize] = c612;
-                        self.curv[0usize][13usize] = c618;
-                        self.curv[0usize][14usize] = c624;
-                        self.curv[0usize][15usize] = c630;
-                        self.curv[0usize][16usize] = c636;
-                        self.curv[0usize][17usize] = c642;
-                        self.curv[0usize][18usize] = c648;
-                        self.curv[0usize][19usize] = c654;
-                        self.curv[0usize][20usize] = c660;
-                        self.curv[1usize][0usize] = c711;
-                        self.curv[1usize][1usize] = c717;
-                        self.curv[1usize][2usize] = c723;
-                        self.curv[1usize][3usize] = c729;
-                        self.curv[1usize][4usize] = c735;
-                        self.curv[1usize][5usize] = c741;
-                        self.curv[1usize][6usize] = c747;
-                        self.curv[1usize][7usize] = c753;
-                        self.curv[1usize][8usize] = c759;
-                        self.curv[1usize][9usize] = c765;
-                        self.curv[1usize][10usize] = c771;
-                        self.curv[1usize][11usize] = c777;
-                        self.curv[1usize][12usize] = c783;
-                        self.curv[1usize][13usize] = c789;
-                        self.curv[1usize][14usize] = c795;
-                        self.curv[1usize][15usize] = c801;
-                        self.curv[1usize][16usize] = c807;
-                        self.curv[1usize][17usize] = c813;
-                        self.curv[1usize][18usize] = c819;
-                        self.curv[1usize][19usize] = c825;
-                        self.curv[1usize][20usize] = c831;
-                        self.curv[2usize][0usize] = c94;
-                        self.curv[2usize][1usize] = c95;
-                        self.curv[2usize][2usize] = c96;
-                        self.curv[2usize][3usize] = c97;
-                        self.curv[2usize][4usize] = c98;
-                        self.curv[2usize][5usize] = c99;
-                        self.curv[2usize][6usize] = c100;
-                        self.curv[2usize][7usize] = c101;
-                        self.curv[2usize][8usize] = c102;
-                        self.curv[2usize][9usize] = c103;
-                        self.curv[2usize][10usize] = c104;
-                        self.curv[2usize][11usize] = c105;
-                        self.curv[2usize][12usize] = c106;
-                        self.curv[2usize][13usize] = c107;
-                        self.curv[2usize][14usize] = c108;
-                        self.curv[2usize][15usize] = c109;
-                        self.curv[2usize][16usize] = c110;
-                        self.curv[2usize][17usize] = c111;
-                        self.curv[2usize][18usize] = c112;
-                        self.curv[2usize][19usize] = c113;
-                        self.curv[2usize][20usize] = c114;
-                        self.hsum[0usize][0usize] = c899;
-                        self.hsum[1usize][0usize] = c900;
-                        self.hsum[1usize][1usize] = c901;
-                        self.hsum[2usize][0usize] = c902;
-                        self.hsum[2usize][1usize] = c903;
-                        self.hsum[2usize][2usize] = c904;
-                        self.hsum[3usize][0usize] = c905;
-                        self.hsum[3usize][1usize] = c906;
-                        self.hsum[3usize][2usize] = c907;
-                        self.hsum[3usize][3usize] = c908;
-                        self.hsum[4usize][0usize] = c909;
-                        self.hsum[4usize][1usize] = c910;
-                        self.hsum[4usize][2usize] = c911;
-                        self.hsum[4usize][3usize] = c912;
-                        self.hsum[4usize][4usize] = c913;
-                        self.hsum[5usize][0usize] = c914;
-                        self.hsum[5usize][1usize] = c915;
-                        self.hsum[5usize][2usize] = c916;
-                        self.hsum[5usize][3usize] = c917;
-                        self.hsum[5usize][4usize] = c918;
-                        self.hsum[5usize][5usize] = c919;
-                        self.gsum[0usize] = c385;
-                        self.gsum[1usize] = c393;
-                        self.gsum[2usize] = c405;
-                        self.gsum[3usize] = c421;
-                        self.gsum[4usize] = c441;
-                        self.gsum[5usize] = c465;
-                    }
-                }
-            }
-            for a in 0..6usize {
-                for b in 0..=a {
-                    self.qp.h[a][b] = self.hsum[a][b];
-                    self.qp.h[b][a] = self.hsum[a][b];
-                }
-            }
-            for a in 0..6usize {
-                self.qp.g[a] = self.gsum[a];
-            }
-            if gauss_newton
-                || !::mpc_runtime::__private::indefinite_block::<
-                    T,
-                    6usize,
-                    6usize,
-                >(&self.qp.h)
-            {
-                break;
-            }
-            gauss_newton = true;
-            for k in 0..15usize {
-                for i in 6usize..16usize {
-                    self.jac[k][i] = <T as ::mpc_runtime::Real>::ZERO;
-                }
-                for i in 0usize..0usize {
-                    self.obs_jac[k][i] = <T as ::mpc_runtime::Real>::ZERO;
-                }
-                self.pen0_h[k] = ::mpc_runtime::__private::clip_psd::<
-                    T,
-                    2usize,
-                    3usize,
-                >(&self.pen0_h[k]);
-            }
-        }
-        if gauss_newton {
-            ::mpc_runtime::__private::convexify_block::<
-                T,
-                6usize,
-                6usize,
-                21usize,
-            >(&mut self.qp.h);
         }
         for a in 0..6usize {
-            let mut s = <T as ::mpc_runtime::Real>::ZERO;
-            for b in 0..6usize {
-                s += self.qp.h[a][b] * self.ubar[b];
+            for b in 0..=a {
+                qp.h[a][b] = self.hsum[a][b];
+                qp.h[b][a] = self.hsum[a][b];
             }
-            self.qp.g[a] -= s;
         }
-        let mut lo = [-<T as ::mpc_runtime::Real>::INFINITY; 2usize];
-        let mut hi = [<T as ::mpc_runtime::Real>::INFINITY; 2usize];
-        lo[0usize] = ::mpc_runtime::Real::max(
-            lo[0usize],
+        for a in 0..6usize {
+            qp.g[a] = self.gsum[a];
+        }
+    }
+    fn bounds(
+        &self,
+        qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+        reference: &ObstacleUnicycleExactReference<T>,
+        params: &ObstacleUnicycleExactParams<T>,
+    ) {
+        let p = params.scalars();
+        let uprev = reference.previous_input.to_array();
+        let lo: [T; 2usize] = [
             <T as ::mpc_runtime::Scalar>::constant(0.0),
-        );
-        hi[0usize] = ::mpc_runtime::Real::min(
-            hi[0usize],
-            <T as ::mpc_runtime::Scalar>::constant(1.0),
-        );
-        lo[1usize] = ::mpc_runtime::Real::max(
-            lo[1usize],
             <T as ::mpc_runtime::Scalar>::constant(-1.5),
-        );
-        hi[1usize] = ::mpc_runtime::Real::min(
-            hi[1usize],
+        ];
+        let hi: [T; 2usize] = [
+            <T as ::mpc_runtime::Scalar>::constant(1.0),
             <T as ::mpc_runtime::Scalar>::constant(1.5),
-        );
+        ];
         for j in 0..3usize {
             for i in 0..2usize {
-                self.qp.lb[j * 2usize + i] = lo[i];
-                self.qp.ub[j * 2usize + i] = hi[i];
+                qp.lb[j * 2usize + i] = lo[i];
+                qp.ub[j * 2usize + i] = hi[i];
             }
         }
-        Ok(cost)
     }
-    /// The QP's point for the nominal moves: the moves and the smallest slacks that
-    /// hold the soft rows (the violations).
-    fn nominal_point(&self) -> [T; 6usize] {
-        let mut z = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
-        z[..6usize].copy_from_slice(&self.ubar);
-        z
-    }
-    /// The scaled KKT residual of the current linearisation's point (`nominal_point`)
-    /// with the multipliers `y_bounds`, `y_rows` (convention `Hz + g + y_b + A'y_r
-    /// = 0`): stationarity and complementarity over `max(1, |grad|)`, and the
-    /// violation of the increment rows. The QP models the objective exactly to first
-    /// order, so this is the problem's own KKT residual.
-    #[allow(clippy::all)]
-    fn kkt_residual(
-        &self,
-        z: &[T; 6usize],
-        y_bounds: &[T; 6usize],
-        y_rows: &[T; 0usize],
-    ) -> T {
-        let hz = self.qp.hessian_times(z);
-        let grad: [T; 6usize] = ::core::array::from_fn(|i| hz[i] + self.qp.g[i]);
-        self.kkt_residual_with(&grad, z, y_bounds, y_rows)
-    }
-    /// [`Self::kkt_residual`] with the objective's gradient `grad` at `z` given.
-    #[allow(clippy::all)]
-    fn kkt_residual_with(
-        &self,
-        grad: &[T; 6usize],
-        z: &[T; 6usize],
-        y_bounds: &[T; 6usize],
-        y_rows: &[T; 0usize],
-    ) -> T {
-        let mut grad_norm = <T as ::mpc_runtime::Real>::ONE;
-        let mut stat = <T as ::mpc_runtime::Real>::ZERO;
-        let mut compl = <T as ::mpc_runtime::Real>::ZERO;
-        let mut primal = <T as ::mpc_runtime::Real>::ZERO;
-        let mut residual: [T; 6usize] = ::core::array::from_fn(|i| {
-            grad[i] + y_bounds[i]
-        });
-        self.qp.add_rows_transpose_times(y_rows, &mut residual);
-        for i in 0..6usize {
-            let gi = grad[i];
-            grad_norm = ::mpc_runtime::Real::max(
-                grad_norm,
-                ::mpc_runtime::Real::abs(gi),
-            );
-            stat = ::mpc_runtime::Real::max(stat, ::mpc_runtime::Real::abs(residual[i]));
-            let (lb, ub, y) = (self.qp.lb[i], self.qp.ub[i], y_bounds[i]);
-            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(ub)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    y
-                        * ::mpc_runtime::Real::max(
-                            ub - z[i],
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lb)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    -y
-                        * ::mpc_runtime::Real::max(
-                            z[i] - lb,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            primal = ::mpc_runtime::Real::max(
-                primal,
-                ::mpc_runtime::Real::max(lb - z[i], z[i] - ub),
-            );
-        }
-        let values = self.qp.rows_times(z);
-        for r in 0..0usize {
-            let (lo, hi, y, v) = (self.qp.lba[r], self.qp.uba[r], y_rows[r], values[r]);
-            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(hi)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    y
-                        * ::mpc_runtime::Real::max(
-                            hi - v,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lo)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    -y
-                        * ::mpc_runtime::Real::max(
-                            v - lo,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-        }
-        for r in 0usize..0usize {
-            let (lo, hi, v) = (self.qp.lba[r], self.qp.uba[r], values[r]);
-            primal = ::mpc_runtime::Real::max(
-                primal,
-                ::mpc_runtime::Real::max(lo - v, v - hi),
-            );
-        }
-        ::mpc_runtime::Real::max(
-            ::mpc_runtime::Real::max(stat, compl) / grad_norm,
-            primal,
-        )
-    }
-    /// The objective of `moves` from `state`: the cost of the declared problem with
-    /// the model simulated, the soft bounds' slacks at their smallest (the
-    /// violations), and the penalties summed over their arrays' entries.
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    pub fn objective(
-        state: &ObstacleUnicycleExactState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &ObstacleUnicycleExactReference<T>,
-        params: &ObstacleUnicycleExactParams<T>,
-    ) -> T {
-        Self::predict(state, moves, reference, params).0
-    }
-    /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
-    /// that `objective` alone stores none).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    #[inline(always)]
-    fn predict(
-        state: &ObstacleUnicycleExactState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &ObstacleUnicycleExactReference<T>,
-        params: &ObstacleUnicycleExactParams<T>,
-    ) -> (T, [[T; 3usize]; 15usize]) {
+    fn increment_limits(params: &ObstacleUnicycleExactParams<T>) -> [(T, T); 2usize] {
         let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut x = state.to_array();
-        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
-        for k in 0..15usize {
-            x = ObstacleUnicycleExact::step(&x, &moves[k.min(2usize)], &p);
-            states[k] = x;
-            let obs = ObstacleUnicycleExact::observed(&x, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
-            if k + 1 == 15usize {}
-            for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
-                cost += ObstacleUnicycleExact::penalty0_value(&x, &p, &e);
-            }
-        }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
-        }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
-        }
-        (cost, states)
+        let (lo, hi): ([T; 2usize], [T; 2usize]) = (
+            [
+                -<T as ::mpc_runtime::Real>::INFINITY,
+                -<T as ::mpc_runtime::Real>::INFINITY,
+            ],
+            [<T as ::mpc_runtime::Real>::INFINITY, <T as ::mpc_runtime::Real>::INFINITY],
+        );
+        ::core::array::from_fn(|i| (lo[i], hi[i]))
     }
-    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
-    /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack), by the adjoint: one pass simulating `moves` with
-    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
-    /// gradient back. Overwrites the controller's linearisation (not its moves).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    pub fn objective_gradient(
-        &mut self,
-        state: &ObstacleUnicycleExactState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &ObstacleUnicycleExactReference<T>,
-        params: &ObstacleUnicycleExactParams<T>,
-    ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
-        Self::check(state, reference, params)?;
-        self.value_and_gradient(state, moves, reference, params).map(|(_, g)| g)
-    }
-    /// [`Self::objective`] and [`Self::objective_gradient`] in one pass (the
-    /// arguments checked by the caller).
-    #[allow(clippy::all, unused_variables, unused_mut)]
     fn value_and_gradient(
         &mut self,
-        state: &ObstacleUnicycleExactState<T>,
         moves: &[[T; 2usize]; 3usize],
+        state: &ObstacleUnicycleExactState<T>,
         reference: &ObstacleUnicycleExactReference<T>,
         params: &ObstacleUnicycleExactParams<T>,
-    ) -> Result<(T, [T; 6usize]), ::mpc_runtime::mpc::SolveError> {
+    ) -> Result<(T, [[T; 2usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
         let finite = |v: &[T]| {
             v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
         };
@@ -9082,7 +8566,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
             cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
-            if k + 1 == 15usize {}
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
             self.obs[k] = obs;
@@ -9117,7 +8600,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
             dy[1usize]
                 += <T as ::mpc_runtime::Scalar>::constant(10.0)
                     * (obs[1usize] - reference.track[k][1usize]);
-            if k + 1 == 15usize {}
             let c: [[T; 3usize]; 2usize] = [
                 [
                     <T as ::mpc_runtime::Scalar>::constant(1.0),
@@ -9222,234 +8704,212 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
-        Ok((cost, grad))
+        Ok((
+            cost,
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i])),
+        ))
+    }
+    #[inline(always)]
+    fn predict(
+        moves: &[[T; 2usize]; 3usize],
+        state: &ObstacleUnicycleExactState<T>,
+        reference: &ObstacleUnicycleExactReference<T>,
+        params: &ObstacleUnicycleExactParams<T>,
+    ) -> (T, [[T; 3usize]; 15usize]) {
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut x = state.to_array();
+        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
+        for k in 0..15usize {
+            x = ObstacleUnicycleExact::step(&x, &moves[k.min(2usize)], &p);
+            states[k] = x;
+            let obs = ObstacleUnicycleExact::observed(&x, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            let e = obs[1usize] - reference.track[k][1usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
+                cost += ObstacleUnicycleExact::penalty0_value(&x, &p, &e);
+            }
+        }
+        for j in 0..3usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+        }
+        for j in 0..3usize {
+            let e = moves[j][1usize] - uref[1usize];
+            let d = moves[j][1usize]
+                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+        }
+        (cost, states)
+    }
+    fn gauss_newton(&mut self) {
+        for k in 0..15usize {
+            for i in 6usize..16usize {
+                self.jac[k][i] = <T as ::mpc_runtime::Real>::ZERO;
+            }
+            self.pen0_h[k] = ::mpc_runtime::__private::clip_psd::<
+                T,
+                2usize,
+                3usize,
+            >(&self.pen0_h[k]);
+        }
+    }
+    fn states(&self) -> [[T; 3usize]; 15usize] {
+        ::core::array::from_fn(|k| self.xbar[k + 1])
+    }
+}
+impl ObstacleUnicycleExact {
+    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+    /// derivatives, condensing), counted in the macro (a penalty over an array for
+    /// one entry).
+    pub const GENERATED_OPERATIONS: usize = 16289usize;
+    /// Arithmetic operations of one adjoint gradient with the objective (the
+    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+    pub const GRADIENT_OPERATIONS: usize = 5238usize;
+    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+    pub const OBJECTIVE_OPERATIONS: usize = 1281usize;
+    /// Whether the condensing code is unrolled over the stages (else a loop).
+    pub const UNROLLED: bool = false;
+}
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+for ObstacleUnicycleExact<T> {
+    fn default() -> Self {
+        Self {
+            solver: ::mpc_runtime::__private::Solver::new(
+                ObstacleUnicycleExactKernels::default(),
+            ),
+        }
+    }
+}
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
+    /// Forgets the previous solution: the next solve starts cold, from zero moves.
+    pub fn reset(&mut self) {
+        self.solver.reset();
+    }
+    /// The moves of the last successful solve.
+    pub fn moves(&self) -> [ObstacleUnicycleExactInput<T>; 3usize] {
+        self.solver.moves().map(ObstacleUnicycleExactInput::from_array)
+    }
+    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+    pub fn start_moves(&self) -> [ObstacleUnicycleExactInput<T>; 3usize] {
+        self.solver.start_moves().map(ObstacleUnicycleExactInput::from_array)
+    }
+    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+    pub fn set_moves(&mut self, moves: &[ObstacleUnicycleExactInput<T>; 3usize]) {
+        self.solver.set_start(moves.map(|m| m.to_array()));
+    }
+    /// The QP of the last linearisation (the tests compare it with the witness's); after
+    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize> {
+        self.solver.qp()
+    }
+    /// The QP a solve would build at `moves`: the model linearised and condensed along
+    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+    /// at the iterate before its answer when it stopped on the gradient alone).
+    /// Changes the linearisation, not the moves or the warm start.
+    pub fn qp_at(
+        &mut self,
+        state: &ObstacleUnicycleExactState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &ObstacleUnicycleExactReference<T>,
+        params: &ObstacleUnicycleExactParams<T>,
+    ) -> Result<
+        &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+        ::mpc_runtime::mpc::SolveError,
+    > {
+        self.solver.qp_at(moves, state, reference, params)
+    }
+    /// The objective of `moves` from `state`: the cost of the declared problem with
+    /// the model simulated, the soft bounds' slacks at their smallest (the
+    /// violations), and the penalties summed over their arrays' entries.
+    pub fn objective(
+        state: &ObstacleUnicycleExactState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &ObstacleUnicycleExactReference<T>,
+        params: &ObstacleUnicycleExactParams<T>,
+    ) -> T {
+        <ObstacleUnicycleExactKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            2usize,
+            3usize,
+            6usize,
+            0usize,
+        >>::predict(moves, state, reference, params)
+            .0
+    }
+    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+    /// where the objective is differentiable (a soft bound exactly at its limit takes
+    /// the side without its slack), by the adjoint: one pass simulating `moves` with
+    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+    /// gradient back. Overwrites the controller's linearisation (not its moves).
+    pub fn objective_gradient(
+        &mut self,
+        state: &ObstacleUnicycleExactState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &ObstacleUnicycleExactReference<T>,
+        params: &ObstacleUnicycleExactParams<T>,
+    ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
+        <ObstacleUnicycleExactKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            2usize,
+            3usize,
+            6usize,
+            0usize,
+        >>::check(state, reference, params)?;
+        let (_, grad) = <ObstacleUnicycleExactKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            2usize,
+            3usize,
+            6usize,
+            0usize,
+        >>::value_and_gradient(
+            &mut self.solver.kernels,
+            moves,
+            state,
+            reference,
+            params,
+        )?;
+        Ok(::core::array::from_fn(|c| grad[c / 2usize][c % 2usize]))
     }
     ///Solves one step: runs up to 200 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (the exact Hessian of the objective in the moves, the model's curvature carried by second-order sensitivities, its eigenvalues floored so the QP stays convex), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance. The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    #[allow(clippy::all, unused_variables, unused_mut)]
     pub fn solve(
         &mut self,
         state: &ObstacleUnicycleExactState<T>,
         reference: &ObstacleUnicycleExactReference<T>,
         params: &ObstacleUnicycleExactParams<T>,
     ) -> Result<ObstacleUnicycleExactStep<T>, ::mpc_runtime::mpc::SolveError> {
-        use ::mpc_runtime::mpc::SolveError;
-        Self::check(state, reference, params)?;
-        let warm = self.solver.warm_start();
-        self.ubar.copy_from_slice(self.start.as_flattened());
-        let mut merit = self.linearize_at(state, reference, params)?;
-        let mut operations = ObstacleUnicycleExact::GENERATED_OPERATIONS;
-        let to_moves = |u: &[T; 6usize]| -> [[T; 2usize]; 3usize] {
-            ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * 2usize + i]))
-        };
-        let mut iterations = 0;
-        let mut qp_iterations = 0;
-        let mut qp_operations = 0;
-        let mut step_length = <T as ::mpc_runtime::Real>::ONE;
-        let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
-        let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
-        let mut converged = false;
-        let mut hessian_reused = false;
-        loop {
-            if true && iterations > 0 && !hessian_reused {
-                let z0 = self.nominal_point();
-                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                if kkt <= <T as ::mpc_runtime::Scalar>::constant(0.000000001) {
-                    converged = true;
-                    break;
-                }
-            }
-            if iterations == 200usize {
-                break;
-            }
-            let solution = *self
-                .solver
-                .solve(&self.qp, ::mpc_runtime::qp::Start::Previous);
-            qp_operations += self.solver.operations();
-            qp_iterations += solution.iterations;
-            if let Some(e) = SolveError::from_qp(solution.status) {
-                if iterations == 0 {
-                    return Err(e);
-                }
-                break;
-            }
-            let qp_converged = solution.status == ::mpc_runtime::qp::QpStatus::Solved;
-            max_row_violation = solution.max_row_violation;
-            self.z = solution.z;
-            self.y_bounds = solution.y_bounds;
-            self.y_rows = solution.y_rows;
-            let qp_objective = solution.objective;
-            iterations += 1;
-            if !true {
-                let z0 = self.nominal_point();
-                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                for c in 0..6usize {
-                    self.ubar[c] = self.z[c];
-                }
-                converged = qp_converged;
-                break;
-            }
-            let z0 = self.nominal_point();
-            let predicted = self.qp.objective(&z0) - qp_objective;
-            let small = T::from_f64(1e-12)
-                * (<T as ::mpc_runtime::Real>::ONE + ::mpc_runtime::Real::abs(merit));
-            let start = self.ubar;
-            let enough = |trial_merit: T, alpha: T| {
-                trial_merit <= merit - T::from_f64(1e-4) * alpha * predicted
-                    || predicted <= small
-            };
-            let step_size = (0..6usize)
-                .fold(
-                    <T as ::mpc_runtime::Real>::ZERO,
-                    |m, c| ::mpc_runtime::Real::max(
-                        m,
-                        ::mpc_runtime::Real::abs(self.z[c] - start[c]),
-                    ),
-                );
-            let scale = (0..6usize)
-                .fold(
-                    <T as ::mpc_runtime::Real>::ONE,
-                    |m, c| ::mpc_runtime::Real::max(
-                        m,
-                        ::mpc_runtime::Real::abs(start[c]),
-                    ),
-                );
-            if step_size
-                <= <T as ::mpc_runtime::Scalar>::constant(0.0031622776601683794) * scale
-            {
-                let trial: [T; 6usize] = ::core::array::from_fn(|c| self.z[c]);
-                operations += ObstacleUnicycleExact::GRADIENT_OPERATIONS;
-                if let Ok((f, grad)) = self
-                    .value_and_gradient(state, &to_moves(&trial), reference, params)
-                {
-                    if enough(f, <T as ::mpc_runtime::Real>::ONE) {
-                        let r = self
-                            .kkt_residual_with(
-                                &grad,
-                                &trial,
-                                &self.y_bounds,
-                                &self.y_rows,
-                            );
-                        if r <= <T as ::mpc_runtime::Scalar>::constant(0.000000001)
-                            || !hessian_reused
-                        {
-                            self.ubar = trial;
-                            merit = f;
-                            step_length = <T as ::mpc_runtime::Real>::ONE;
-                            kkt = r;
-                            if r <= <T as ::mpc_runtime::Scalar>::constant(0.000000001) {
-                                converged = true;
-                                break;
-                            }
-                            let hz = self.qp.hessian_times(&trial);
-                            for c in 0..6usize {
-                                self.qp.g[c] = grad[c] - hz[c];
-                            }
-                            hessian_reused = true;
-                            continue;
-                        }
-                    }
-                }
-            }
-            let mut alpha = <T as ::mpc_runtime::Real>::ONE;
-            let mut trial: [T; 6usize] = ::core::array::from_fn(|c| self.z[c]);
-            self.ubar = trial;
-            let full = self.linearize_at(state, reference, params);
-            operations += ObstacleUnicycleExact::GENERATED_OPERATIONS;
-            let mut trial_merit = full.unwrap_or(<T as ::mpc_runtime::Real>::INFINITY);
-            let mut linearised = full.is_ok();
-            if !enough(trial_merit, alpha) {
-                linearised = false;
-                for _ in 1..30 {
-                    alpha = alpha * T::from_f64(0.5);
-                    for c in 0..6usize {
-                        trial[c] = start[c] + alpha * (self.z[c] - start[c]);
-                    }
-                    trial_merit = Self::objective(
-                        state,
-                        &to_moves(&trial),
-                        reference,
-                        params,
-                    );
-                    operations += ObstacleUnicycleExact::OBJECTIVE_OPERATIONS;
-                    if enough(trial_merit, alpha) {
-                        break;
-                    }
-                }
-            }
-            step_length = alpha;
-            self.ubar = trial;
-            merit = trial_merit;
-            if !linearised {
-                operations += ObstacleUnicycleExact::GENERATED_OPERATIONS;
-                if self.linearize_at(state, reference, params).is_err() {
-                    self.solver.restore_warm_start(&warm);
-                    return Err(SolveError::ModelNonFinite);
-                }
-            }
-            hessian_reused = false;
-        }
-        let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
-        {
-            let p = params.scalars();
-            for j in 0..3usize {
-                for i in 0..2usize {
-                    let v = j * 2usize + i;
-                    let (mut lo, mut hi) = (self.qp.lb[v], self.qp.ub[v]);
-                    self.moves[j][i] = ::mpc_runtime::Real::min(
-                        ::mpc_runtime::Real::max(self.ubar[v], lo),
-                        hi,
-                    );
-                    bound_projection = ::mpc_runtime::Real::max(
-                        bound_projection,
-                        ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
-                    );
-                }
-            }
-        }
-        let projected = bound_projection != <T as ::mpc_runtime::Real>::ZERO || !true;
-        let mut states: [ObstacleUnicycleExactState<T>; 15usize] = ::core::array::from_fn(|
-            k|
-        ObstacleUnicycleExactState::from_array(self.xbar[k + 1]));
-        let mut objective = merit;
-        if projected {
-            operations += ObstacleUnicycleExact::OBJECTIVE_OPERATIONS;
-            let (value, predicted) = Self::predict(
+        self.solver
+            .solve_sqp(
+                &::mpc_runtime::__private::SqpSettings {
+                    max_iter: 200usize,
+                    tol: 0.000000001f64,
+                    warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                },
                 state,
-                &self.moves,
                 reference,
                 params,
-            );
-            objective = value;
-            states = predicted.map(ObstacleUnicycleExactState::from_array);
-        }
-        let slacks: [T; 0usize] = if true {
-            let z0 = self.nominal_point();
-            ::core::array::from_fn(|s| z0[6usize + s])
-        } else {
-            ::core::array::from_fn(|s| self.z[6usize + s])
-        };
-        self.start = self.moves;
-        ::mpc_runtime::mpc::WarmStart::Shift.apply(&mut self.start);
-        let status = if converged {
-            ::mpc_runtime::mpc::Status::Converged
-        } else {
-            ::mpc_runtime::mpc::Status::MaxIterations
-        };
-        Ok(ObstacleUnicycleExactStep {
-            input: ObstacleUnicycleExactInput::from_array(self.moves[0]),
-            moves: self.moves.map(ObstacleUnicycleExactInput::from_array),
-            states,
-            slacks,
-            objective,
-            iterations,
-            qp_iterations,
-            kkt_residual: kkt,
-            step_length,
-            status,
-            max_row_violation,
-            bound_projection,
-            operations: operations + qp_operations,
-        })
+            )
+            .map(::mpc_runtime::__private::step)
     }
 }
 #[allow(clippy::identity_op)]
@@ -9528,9 +8988,12 @@ for ObstacleUnicycleExact<T> {
         if moves.len() != 6usize {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
-        self.start = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
-            moves[j * 2usize + i]
-        }));
+        self.solver
+            .set_start(
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    moves[j * 2usize + i]
+                })),
+            );
         Ok(())
     }
     fn reset(&mut self) {

@@ -7,19 +7,16 @@
 ///The controller's workspace: its QP (8 variables, 6 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`RateLimited::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct RateLimited<T = f64> {
-    qp: ::mpc_runtime::qp::QpProblem<T, 8usize, 6usize>,
-    solver: ::mpc_runtime::qp::DenseQpSolver<T, 8usize, 6usize>,
-    factor: ::mpc_runtime::qp::QpFactor<T, 8usize>,
-    moves: [[T; 2usize]; 4usize],
-    start: [[T; 2usize]; 4usize],
-    ubar: [T; 8usize],
-    xbar: [[T; 2usize]; 13usize],
-    jac: [[T; 0usize]; 12usize],
-    obs: [[T; 2usize]; 12usize],
-    obs_jac: [[T; 0usize]; 12usize],
-    z: [T; 8usize],
-    y_bounds: [T; 8usize],
-    y_rows: [T; 6usize],
+    solver: ::mpc_runtime::__private::Solver<
+        T,
+        RateLimitedKernels<T>,
+        ::mpc_runtime::qp::DenseQpSolver<T, 8usize, 6usize>,
+        2usize,
+        4usize,
+        8usize,
+        8usize,
+        6usize,
+    >,
 }
 ///The states of [`RateLimited`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -43,6 +40,14 @@ impl<S: Copy> RateLimitedState<S> {
         }
     }
 }
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for RateLimitedState<S> {
+    fn to_array(&self) -> [S; 2usize] {
+        RateLimitedState::to_array(self)
+    }
+    fn from_array(values: [S; 2usize]) -> Self {
+        RateLimitedState::from_array(values)
+    }
+}
 ///The inputs of [`RateLimited`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct RateLimitedInput<S = f64> {
@@ -63,6 +68,14 @@ impl<S: Copy> RateLimitedInput<S> {
             q1: values[0usize],
             q2: values[1usize],
         }
+    }
+}
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for RateLimitedInput<S> {
+    fn to_array(&self) -> [S; 2usize] {
+        RateLimitedInput::to_array(self)
+    }
+    fn from_array(values: [S; 2usize]) -> Self {
+        RateLimitedInput::from_array(values)
     }
 }
 ///The run-time parameters of [`RateLimited`], given at each solve.
@@ -334,371 +347,225 @@ impl<T> ::mpc_runtime::mpc::Model for RateLimited<T> {
         panic!("{} has no penalty {j}", "RateLimited")
     }
 }
-impl RateLimited {
-    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-    pub fn new() -> Self {
-        Self::default()
-    }
-    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing), counted in the macro (a penalty over an array for
-    /// one entry).
-    pub const GENERATED_OPERATIONS: usize = 650usize;
-    /// Arithmetic operations of one adjoint gradient with the objective (the
-    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
-    pub const GRADIENT_OPERATIONS: usize = 544usize;
-    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
-    pub const OBJECTIVE_OPERATIONS: usize = 264usize;
-    /// Whether the condensing code is unrolled over the stages (else a loop).
-    pub const UNROLLED: bool = true;
-    /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`.
-    #[allow(clippy::all)]
-    const FACTOR: [[f64; 8usize]; 8usize] = [
-        [0.9197236031098237f64, 0f64, 0f64, 0f64, 0f64, 0f64, 0f64, 0f64],
-        [
-            -0.13912885547796525f64,
-            0.9078200048726202f64,
-            0f64,
-            0f64,
-            0f64,
-            0f64,
-            0f64,
-            0f64,
-        ],
-        [
-            -0.41876796831619834f64,
-            -0.07835856072308069f64,
-            1.036063038459062f64,
-            0f64,
-            0f64,
-            0f64,
-            0f64,
-            0f64,
-        ],
-        [
-            -0.06300313782986315f64,
-            -0.43805153581452905f64,
-            -0.05206373553551552f64,
-            1.029360664766762f64,
-            0f64,
-            0f64,
-            0f64,
-            0f64,
-        ],
-        [
-            -0.5106219660236063f64,
-            -0.02686775884836226f64,
-            -0.23424793889882348f64,
-            -0.024086837124591018f64,
-            1.16886733095624f64,
-            0f64,
-            0f64,
-            0f64,
-        ],
-        [
-            -0.02956284545211637f64,
-            -0.5194205140220525f64,
-            -0.02776997051909156f64,
-            -0.24136145633844627f64,
-            -0.013551399916242364f64,
-            1.167590441403457f64,
-            0f64,
-            0f64,
-        ],
-        [
-            -0.2857362442693823f64,
-            -0.005809602816743644f64,
-            -0.4684510671928124f64,
-            -0.0057860783651056315f64,
-            -0.40921894666817055f64,
-            -0.002650486796768712f64,
-            0.30257232919243265f64,
-            0f64,
-        ],
-        [
-            -0.01779050919903719f64,
-            -0.28967544429984937f64,
-            -0.024784875753076627f64,
-            -0.4728936430182695f64,
-            -0.02086761042554055f64,
-            -0.4117400500258073f64,
-            -0.0018963994833154647f64,
-            0.30311061535012873f64,
-        ],
-    ];
+///The kernels of [`RateLimited`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct RateLimitedKernels<T> {
+    xbar: [[T; 2usize]; 13usize],
+    jac: [[T; 0usize]; 12usize],
+    obs: [[T; 2usize]; 12usize],
+    obs_jac: [[T; 0usize]; 12usize],
+    factor: ::mpc_runtime::qp::QpFactor<T, 8usize>,
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for RateLimited<T> {
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for RateLimitedKernels<T> {
     fn default() -> Self {
-        let mut c = Self {
-            qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
-            solver: ::core::default::Default::default(),
-            factor: ::mpc_runtime::__private::factor_from_rows_of_l_inv(
-                RateLimited::FACTOR
-                    .map(|row| row.map(<T as ::mpc_runtime::Real>::from_f64)),
-            ),
-            moves: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 4usize],
-            start: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 4usize],
-            ubar: [<T as ::mpc_runtime::Real>::ZERO; 8usize],
+        Self {
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 13usize],
             jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 12usize],
             obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 12usize],
             obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 12usize],
-            z: [<T as ::mpc_runtime::Real>::ZERO; 8usize],
-            y_bounds: [<T as ::mpc_runtime::Real>::ZERO; 8usize],
-            y_rows: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
-        };
-        c.init();
-        c
+            factor: ::mpc_runtime::__private::factor_from_rows_of_l_inv(
+                RateLimited::FACTOR
+                    .map(|row| row.map(<T as ::mpc_runtime::Real>::from_f64)),
+            ),
+        }
     }
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
-    #[allow(clippy::all)]
-    fn init(&mut self) {
-        self.qp.h[0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            1.182184704265502,
-        );
-        self.qp.h[1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+#[allow(clippy::all, unused_variables, unused_mut)]
+impl<
+    T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+> ::mpc_runtime::__private::Kernels<T, 2usize, 4usize, 8usize, 6usize>
+for RateLimitedKernels<T> {
+    type State = RateLimitedState<T>;
+    type Reference = RateLimitedReference<T>;
+    type Params = RateLimitedParams<T>;
+    type States = [[T; 2usize]; 12usize];
+    const LINEARIZATION_OPERATIONS: usize = RateLimited::GENERATED_OPERATIONS;
+    const GRADIENT_OPERATIONS: usize = RateLimited::GRADIENT_OPERATIONS;
+    const OBJECTIVE_OPERATIONS: usize = RateLimited::OBJECTIVE_OPERATIONS;
+    fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 6usize>) {
+        qp.h[0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(1.182184704265502);
+        qp.h[1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.1811768896754973,
         );
-        self.qp.h[0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.1811768896754973,
         );
-        self.qp.h[1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
             1.2411566986777387,
         );
-        self.qp.h[2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.4915317197768453,
         );
-        self.qp.h[0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.4915317197768453,
         );
-        self.qp.h[2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.1671001899584653,
         );
-        self.qp.h[1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.1671001899584653,
         );
-        self.qp.h[2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
             1.1429070060204276,
         );
-        self.qp.h[3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.17431901591662544,
         );
-        self.qp.h[0usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[0usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.17431901591662544,
         );
-        self.qp.h[3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.5477236404985101,
         );
-        self.qp.h[1usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[1usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.5477236404985101,
         );
-        self.qp.h[3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.15900213524797574,
         );
-        self.qp.h[2usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[2usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.15900213524797574,
         );
-        self.qp.h[3usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            1.195566247701615,
-        );
-        self.qp.h[4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[3usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(1.195566247701615);
+        qp.h[4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.6227023047051489,
         );
-        self.qp.h[0usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[0usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.6227023047051489,
         );
-        self.qp.h[4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.15245169315906448,
         );
-        self.qp.h[1usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[1usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.15245169315906448,
         );
-        self.qp.h[4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.45088946864403223,
         );
-        self.qp.h[2usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[2usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.45088946864403223,
         );
-        self.qp.h[4usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[4usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.14524364977727486,
         );
-        self.qp.h[3usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[3usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.14524364977727486,
         );
-        self.qp.h[4usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[4usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
             1.1008169633585176,
         );
-        self.qp.h[5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.16548434356512753,
         );
-        self.qp.h[0usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[0usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.16548434356512753,
         );
-        self.qp.h[5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.675702715245134,
-        );
-        self.qp.h[1usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.675702715245134,
-        );
-        self.qp.h[5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.675702715245134);
+        qp.h[1usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(0.675702715245134);
+        qp.h[5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.15206702695322408,
         );
-        self.qp.h[2usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[2usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.15206702695322408,
         );
-        self.qp.h[5usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[5usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.5006889319854892,
         );
-        self.qp.h[3usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[3usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.5006889319854892,
         );
-        self.qp.h[5usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[5usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.13711178178135883,
         );
-        self.qp.h[4usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[4usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.13711178178135883,
         );
-        self.qp.h[5usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[5usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
             1.1470278086977728,
         );
-        self.qp.h[6usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[6usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
             2.7278534123170672,
         );
-        self.qp.h[0usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[0usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(
             2.7278534123170672,
         );
-        self.qp.h[6usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[6usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.6762149355863833,
         );
-        self.qp.h[1usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[1usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.6762149355863833,
         );
-        self.qp.h[6usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[6usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
             2.8510564272073657,
         );
-        self.qp.h[2usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[2usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(
             2.8510564272073657,
         );
-        self.qp.h[6usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[6usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.6449935490023294,
         );
-        self.qp.h[3usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[3usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.6449935490023294,
         );
-        self.qp.h[6usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[6usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
             2.7818568835297355,
         );
-        self.qp.h[4usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[4usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(
             2.7818568835297355,
         );
-        self.qp.h[6usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[6usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.6097462618038902,
         );
-        self.qp.h[5usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[5usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.6097462618038902,
         );
-        self.qp.h[6usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[6usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(
             21.706172232784834,
         );
-        self.qp.h[7usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[7usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.8394130686211416,
         );
-        self.qp.h[0usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[0usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.8394130686211416,
         );
-        self.qp.h[7usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            2.997552485420968,
-        );
-        self.qp.h[1usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(
-            2.997552485420968,
-        );
-        self.qp.h[7usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[7usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(2.997552485420968);
+        qp.h[1usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(2.997552485420968);
+        qp.h[7usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.7855057837542978,
         );
-        self.qp.h[2usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[2usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.7855057837542978,
         );
-        self.qp.h[7usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[7usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
             3.1060858018186273,
         );
-        self.qp.h[3usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[3usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(
             3.1060858018186273,
         );
-        self.qp.h[7usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[7usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.7251513916497334,
         );
-        self.qp.h[4usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[4usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(
             0.7251513916497334,
         );
-        self.qp.h[7usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
-            3.020398722901701,
-        );
-        self.qp.h[5usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(
-            3.020398722901701,
-        );
-        self.qp.h[7usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(
-            3.201340956955231,
-        );
-        self.qp.h[6usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(
-            3.201340956955231,
-        );
-        self.qp.h[7usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(
+        qp.h[7usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(3.020398722901701);
+        qp.h[5usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(3.020398722901701);
+        qp.h[7usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(3.201340956955231);
+        qp.h[6usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(3.201340956955231);
+        qp.h[7usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(
             22.881137862663106,
         );
         for j in 1..4usize {
             let r = 0usize + (j - 1) * 2usize + 0usize;
-            self.qp.a[r][j * 2usize + 0usize] = <T as ::mpc_runtime::Real>::ONE;
-            self.qp.a[r][(j - 1) * 2usize + 0usize] = -<T as ::mpc_runtime::Real>::ONE;
+            qp.a[r][j * 2usize + 0usize] = <T as ::mpc_runtime::Real>::ONE;
+            qp.a[r][(j - 1) * 2usize + 0usize] = -<T as ::mpc_runtime::Real>::ONE;
         }
         for j in 1..4usize {
             let r = 0usize + (j - 1) * 2usize + 1usize;
-            self.qp.a[r][j * 2usize + 1usize] = <T as ::mpc_runtime::Real>::ONE;
-            self.qp.a[r][(j - 1) * 2usize + 1usize] = -<T as ::mpc_runtime::Real>::ONE;
+            qp.a[r][j * 2usize + 1usize] = <T as ::mpc_runtime::Real>::ONE;
+            qp.a[r][(j - 1) * 2usize + 1usize] = -<T as ::mpc_runtime::Real>::ONE;
         }
     }
-    /// Forgets the previous solution: the next solve starts cold, from zero moves.
-    pub fn reset(&mut self) {
-        self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 4usize];
-        self.start = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 4usize];
-        self.solver.reset();
-    }
-    ///The moves of the last successful solve.
-    pub fn moves(&self) -> [RateLimitedInput<T>; 4usize] {
-        self.moves.map(RateLimitedInput::from_array)
-    }
-    ///The moves the next solve would start from (a linear model's solve does not use them): the last answer's, or what [`Self::set_moves`] set.
-    pub fn start_moves(&self) -> [RateLimitedInput<T>; 4usize] {
-        self.start.map(RateLimitedInput::from_array)
-    }
-    ///Sets the moves the next solve starts from (a linear model's solve does not use them).
-    pub fn set_moves(&mut self, moves: &[RateLimitedInput<T>; 4usize]) {
-        self.start = moves.map(|m| m.to_array());
-    }
-    /// The QP of the last linearisation (the tests compare it with the witness's); after
-    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
-    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 8usize, 6usize> {
-        &self.qp
-    }
-    /// The QP a solve would build at `moves`: the model linearised and condensed along
-    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
-    /// at the iterate before its answer when it stopped on the gradient alone).
-    /// Changes the linearisation, not the moves or the warm start.
-    pub fn qp_at(
-        &mut self,
-        state: &RateLimitedState<T>,
-        moves: &[[T; 2usize]; 4usize],
-        reference: &RateLimitedReference<T>,
-        params: &RateLimitedParams<T>,
-    ) -> Result<
-        &::mpc_runtime::qp::QpProblem<T, 8usize, 6usize>,
-        ::mpc_runtime::mpc::SolveError,
-    > {
-        Self::check(state, reference, params)?;
-        self.ubar.copy_from_slice(moves.as_flattened());
-        self.linearize_at(state, reference, params)?;
-        Ok(&self.qp)
-    }
-    /// `Err` for a non-finite argument.
     fn check(
         state: &RateLimitedState<T>,
         reference: &RateLimitedReference<T>,
@@ -722,14 +589,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
         }
         Ok(())
     }
-    /// Simulates and linearises the model along the nominal moves `self.ubar`,
-    /// evaluates the penalties, condenses, and sets the QP's bounds; returns the
-    /// objective of the nominal moves, [`Self::objective`]'s sums in its order, from
-    /// the values the linearisation computes anyway (the SQP's line search needs no
-    /// other pass at a point it linearises).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    fn linearize_at(
+    fn linearize(
         &mut self,
+        moves: &[[T; 2usize]; 4usize],
         state: &RateLimitedState<T>,
         reference: &RateLimitedReference<T>,
         params: &RateLimitedParams<T>,
@@ -744,8 +606,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
         let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..12usize {
-            let m = k.min(3usize);
-            let u: [T; 2usize] = ::core::array::from_fn(|i| self.ubar[m * 2usize + i]);
+            let u = moves[k.min(3usize)];
             let next = RateLimited::step(&self.xbar[k], &u, &p);
             let (obs, obs_jac) = RateLimited::observe(&next, &p);
             finite_model = finite_model & finite(&next) & finite(&obs)
@@ -754,14 +615,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
             cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
-            if k + 1 == 12usize {}
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             self.xbar[k + 1] = next;
         }
-        let moves: [[T; 2usize]; 4usize] = ::core::array::from_fn(|j| ::core::array::from_fn(|
-            i|
-        self.ubar[j * 2usize + i]));
         for j in 0..4usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
@@ -781,15 +638,25 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
         if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
+        Ok(cost)
+    }
+    fn condense(
+        &mut self,
+        qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 6usize>,
+        moves: &[[T; 2usize]; 4usize],
+        reference: &RateLimitedReference<T>,
+    ) {
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
         {
-            let c0: T = self.ubar[0usize];
-            let c1: T = self.ubar[1usize];
-            let c2: T = self.ubar[2usize];
-            let c3: T = self.ubar[3usize];
-            let c4: T = self.ubar[4usize];
-            let c5: T = self.ubar[5usize];
-            let c6: T = self.ubar[6usize];
-            let c7: T = self.ubar[7usize];
+            let c0: T = moves[0usize][0usize];
+            let c1: T = moves[0usize][1usize];
+            let c2: T = moves[1usize][0usize];
+            let c3: T = moves[1usize][1usize];
+            let c4: T = moves[2usize][0usize];
+            let c5: T = moves[2usize][1usize];
+            let c6: T = moves[3usize][0usize];
+            let c7: T = moves[3usize][1usize];
             let c8: T = uref[0usize];
             let c9: T = uref[1usize];
             let c10: T = uprev[0usize];
@@ -1332,271 +1199,82 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
             let c1924: T = c1869
                 * <T as ::mpc_runtime::Scalar>::constant(7.728075233304146);
             let c1925: T = c1852 + c1924;
-            self.qp.g[0usize] = c1872;
-            self.qp.g[1usize] = c1877;
-            self.qp.g[2usize] = c1883;
-            self.qp.g[3usize] = c1889;
-            self.qp.g[4usize] = c1895;
-            self.qp.g[5usize] = c1901;
-            self.qp.g[6usize] = c1908;
-            self.qp.g[7usize] = c1925;
+            qp.g[0usize] = c1872;
+            qp.g[1usize] = c1877;
+            qp.g[2usize] = c1883;
+            qp.g[3usize] = c1889;
+            qp.g[4usize] = c1895;
+            qp.g[5usize] = c1901;
+            qp.g[6usize] = c1908;
+            qp.g[7usize] = c1925;
         }
-        for a in 0..8usize {
-            let mut s = <T as ::mpc_runtime::Real>::ZERO;
-            for b in 0..8usize {
-                s += self.qp.h[a][b] * self.ubar[b];
-            }
-            self.qp.g[a] -= s;
-        }
-        let mut lo = [-<T as ::mpc_runtime::Real>::INFINITY; 2usize];
-        let mut hi = [<T as ::mpc_runtime::Real>::INFINITY; 2usize];
-        lo[0usize] = ::mpc_runtime::Real::max(
-            lo[0usize],
+    }
+    fn bounds(
+        &self,
+        qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 6usize>,
+        reference: &RateLimitedReference<T>,
+        params: &RateLimitedParams<T>,
+    ) {
+        let p = params.scalars();
+        let uprev = reference.previous_input.to_array();
+        let lo: [T; 2usize] = [
             <T as ::mpc_runtime::Scalar>::constant(0.0),
-        );
-        hi[0usize] = ::mpc_runtime::Real::min(
-            hi[0usize],
-            <T as ::mpc_runtime::Scalar>::constant(2.0),
-        );
-        lo[1usize] = ::mpc_runtime::Real::max(
-            lo[1usize],
             <T as ::mpc_runtime::Scalar>::constant(0.0),
-        );
-        hi[1usize] = ::mpc_runtime::Real::min(
-            hi[1usize],
+        ];
+        let hi: [T; 2usize] = [
             <T as ::mpc_runtime::Scalar>::constant(2.0),
-        );
+            <T as ::mpc_runtime::Scalar>::constant(2.0),
+        ];
         for j in 0..4usize {
             for i in 0..2usize {
-                self.qp.lb[j * 2usize + i] = lo[i];
-                self.qp.ub[j * 2usize + i] = hi[i];
+                qp.lb[j * 2usize + i] = lo[i];
+                qp.ub[j * 2usize + i] = hi[i];
             }
         }
-        self.qp.lb[0usize] = ::mpc_runtime::Real::max(
-            self.qp.lb[0usize],
+        qp.lb[0usize] = ::mpc_runtime::Real::max(
+            qp.lb[0usize],
             uprev[0usize] + -p[0usize],
         );
         for j in 1..4usize {
-            self.qp.lba[0usize + (j - 1) * 2usize + 0usize] = -p[0usize];
+            qp.lba[0usize + (j - 1) * 2usize + 0usize] = -p[0usize];
         }
-        self.qp.ub[0usize] = ::mpc_runtime::Real::min(
-            self.qp.ub[0usize],
+        qp.ub[0usize] = ::mpc_runtime::Real::min(
+            qp.ub[0usize],
             uprev[0usize] + p[0usize],
         );
         for j in 1..4usize {
-            self.qp.uba[0usize + (j - 1) * 2usize + 0usize] = p[0usize];
+            qp.uba[0usize + (j - 1) * 2usize + 0usize] = p[0usize];
         }
-        self.qp.lb[1usize] = ::mpc_runtime::Real::max(
-            self.qp.lb[1usize],
+        qp.lb[1usize] = ::mpc_runtime::Real::max(
+            qp.lb[1usize],
             uprev[1usize] + -p[0usize],
         );
         for j in 1..4usize {
-            self.qp.lba[0usize + (j - 1) * 2usize + 1usize] = -p[0usize];
+            qp.lba[0usize + (j - 1) * 2usize + 1usize] = -p[0usize];
         }
-        self.qp.ub[1usize] = ::mpc_runtime::Real::min(
-            self.qp.ub[1usize],
+        qp.ub[1usize] = ::mpc_runtime::Real::min(
+            qp.ub[1usize],
             uprev[1usize] + p[0usize],
         );
         for j in 1..4usize {
-            self.qp.uba[0usize + (j - 1) * 2usize + 1usize] = p[0usize];
+            qp.uba[0usize + (j - 1) * 2usize + 1usize] = p[0usize];
         }
-        Ok(cost)
     }
-    /// The QP's point for the nominal moves: the moves and the smallest slacks that
-    /// hold the soft rows (the violations).
-    fn nominal_point(&self) -> [T; 8usize] {
-        let mut z = [<T as ::mpc_runtime::Real>::ZERO; 8usize];
-        z[..8usize].copy_from_slice(&self.ubar);
-        z
-    }
-    /// The scaled KKT residual of the current linearisation's point (`nominal_point`)
-    /// with the multipliers `y_bounds`, `y_rows` (convention `Hz + g + y_b + A'y_r
-    /// = 0`): stationarity and complementarity over `max(1, |grad|)`, and the
-    /// violation of the increment rows. The QP models the objective exactly to first
-    /// order, so this is the problem's own KKT residual.
-    #[allow(clippy::all)]
-    fn kkt_residual(
-        &self,
-        z: &[T; 8usize],
-        y_bounds: &[T; 8usize],
-        y_rows: &[T; 6usize],
-    ) -> T {
-        let hz = self.qp.hessian_times(z);
-        let grad: [T; 8usize] = ::core::array::from_fn(|i| hz[i] + self.qp.g[i]);
-        self.kkt_residual_with(&grad, z, y_bounds, y_rows)
-    }
-    /// [`Self::kkt_residual`] with the objective's gradient `grad` at `z` given.
-    #[allow(clippy::all)]
-    fn kkt_residual_with(
-        &self,
-        grad: &[T; 8usize],
-        z: &[T; 8usize],
-        y_bounds: &[T; 8usize],
-        y_rows: &[T; 6usize],
-    ) -> T {
-        let mut grad_norm = <T as ::mpc_runtime::Real>::ONE;
-        let mut stat = <T as ::mpc_runtime::Real>::ZERO;
-        let mut compl = <T as ::mpc_runtime::Real>::ZERO;
-        let mut primal = <T as ::mpc_runtime::Real>::ZERO;
-        let mut residual: [T; 8usize] = ::core::array::from_fn(|i| {
-            grad[i] + y_bounds[i]
-        });
-        self.qp.add_rows_transpose_times(y_rows, &mut residual);
-        for i in 0..8usize {
-            let gi = grad[i];
-            grad_norm = ::mpc_runtime::Real::max(
-                grad_norm,
-                ::mpc_runtime::Real::abs(gi),
-            );
-            stat = ::mpc_runtime::Real::max(stat, ::mpc_runtime::Real::abs(residual[i]));
-            let (lb, ub, y) = (self.qp.lb[i], self.qp.ub[i], y_bounds[i]);
-            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(ub)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    y
-                        * ::mpc_runtime::Real::max(
-                            ub - z[i],
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lb)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    -y
-                        * ::mpc_runtime::Real::max(
-                            z[i] - lb,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            primal = ::mpc_runtime::Real::max(
-                primal,
-                ::mpc_runtime::Real::max(lb - z[i], z[i] - ub),
-            );
-        }
-        let values = self.qp.rows_times(z);
-        for r in 0..6usize {
-            let (lo, hi, y, v) = (self.qp.lba[r], self.qp.uba[r], y_rows[r], values[r]);
-            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(hi)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    y
-                        * ::mpc_runtime::Real::max(
-                            hi - v,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lo)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    -y
-                        * ::mpc_runtime::Real::max(
-                            v - lo,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-        }
-        for r in 0usize..6usize {
-            let (lo, hi, v) = (self.qp.lba[r], self.qp.uba[r], values[r]);
-            primal = ::mpc_runtime::Real::max(
-                primal,
-                ::mpc_runtime::Real::max(lo - v, v - hi),
-            );
-        }
-        ::mpc_runtime::Real::max(
-            ::mpc_runtime::Real::max(stat, compl) / grad_norm,
-            primal,
-        )
-    }
-    /// The objective of `moves` from `state`: the cost of the declared problem with
-    /// the model simulated, the soft bounds' slacks at their smallest (the
-    /// violations), and the penalties summed over their arrays' entries.
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    pub fn objective(
-        state: &RateLimitedState<T>,
-        moves: &[[T; 2usize]; 4usize],
-        reference: &RateLimitedReference<T>,
-        params: &RateLimitedParams<T>,
-    ) -> T {
-        Self::predict(state, moves, reference, params).0
-    }
-    /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
-    /// that `objective` alone stores none).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    #[inline(always)]
-    fn predict(
-        state: &RateLimitedState<T>,
-        moves: &[[T; 2usize]; 4usize],
-        reference: &RateLimitedReference<T>,
-        params: &RateLimitedParams<T>,
-    ) -> (T, [[T; 2usize]; 12usize]) {
+    fn increment_limits(params: &RateLimitedParams<T>) -> [(T, T); 2usize] {
         let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut x = state.to_array();
-        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 12usize];
-        for k in 0..12usize {
-            x = RateLimited::step(&x, &moves[k.min(3usize)], &p);
-            states[k] = x;
-            let obs = RateLimited::observed(&x, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
-            if k + 1 == 12usize {}
-        }
-        for j in 0..4usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
-        }
-        for j in 0..4usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
-        }
-        (cost, states)
+        let (lo, hi): ([T; 2usize], [T; 2usize]) = (
+            [-p[0usize], -p[0usize]],
+            [p[0usize], p[0usize]],
+        );
+        ::core::array::from_fn(|i| (lo[i], hi[i]))
     }
-    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
-    /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack), by the adjoint: one pass simulating `moves` with
-    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
-    /// gradient back. Overwrites the controller's linearisation (not its moves).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    pub fn objective_gradient(
-        &mut self,
-        state: &RateLimitedState<T>,
-        moves: &[[T; 2usize]; 4usize],
-        reference: &RateLimitedReference<T>,
-        params: &RateLimitedParams<T>,
-    ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
-        Self::check(state, reference, params)?;
-        self.value_and_gradient(state, moves, reference, params).map(|(_, g)| g)
-    }
-    /// [`Self::objective`] and [`Self::objective_gradient`] in one pass (the
-    /// arguments checked by the caller).
-    #[allow(clippy::all, unused_variables, unused_mut)]
     fn value_and_gradient(
         &mut self,
-        state: &RateLimitedState<T>,
         moves: &[[T; 2usize]; 4usize],
+        state: &RateLimitedState<T>,
         reference: &RateLimitedReference<T>,
         params: &RateLimitedParams<T>,
-    ) -> Result<(T, [T; 8usize]), ::mpc_runtime::mpc::SolveError> {
+    ) -> Result<(T, [[T; 2usize]; 4usize]), ::mpc_runtime::mpc::SolveError> {
         let finite = |v: &[T]| {
             v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
         };
@@ -1618,7 +1296,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
             cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
-            if k + 1 == 12usize {}
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
             self.obs[k] = obs;
@@ -1639,7 +1316,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
             dy[1usize]
                 += <T as ::mpc_runtime::Scalar>::constant(10.0)
                     * (obs[1usize] - reference.track[k][1usize]);
-            if k + 1 == 12usize {}
             let c: [[T; 2usize]; 2usize] = [
                 [
                     <T as ::mpc_runtime::Scalar>::constant(1.0),
@@ -1734,203 +1410,263 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
-        Ok((cost, grad))
+        Ok((
+            cost,
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i])),
+        ))
+    }
+    #[inline(always)]
+    fn predict(
+        moves: &[[T; 2usize]; 4usize],
+        state: &RateLimitedState<T>,
+        reference: &RateLimitedReference<T>,
+        params: &RateLimitedParams<T>,
+    ) -> (T, [[T; 2usize]; 12usize]) {
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut x = state.to_array();
+        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 12usize];
+        for k in 0..12usize {
+            x = RateLimited::step(&x, &moves[k.min(3usize)], &p);
+            states[k] = x;
+            let obs = RateLimited::observed(&x, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            let e = obs[1usize] - reference.track[k][1usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+        }
+        for j in 0..4usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+        }
+        for j in 0..4usize {
+            let e = moves[j][1usize] - uref[1usize];
+            let d = moves[j][1usize]
+                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+        }
+        (cost, states)
+    }
+    fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, 8usize>> {
+        Some(&self.factor)
+    }
+    fn states(&self) -> [[T; 2usize]; 12usize] {
+        ::core::array::from_fn(|k| self.xbar[k + 1])
+    }
+}
+impl RateLimited {
+    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+    /// derivatives, condensing), counted in the macro (a penalty over an array for
+    /// one entry).
+    pub const GENERATED_OPERATIONS: usize = 650usize;
+    /// Arithmetic operations of one adjoint gradient with the objective (the
+    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+    pub const GRADIENT_OPERATIONS: usize = 544usize;
+    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+    pub const OBJECTIVE_OPERATIONS: usize = 264usize;
+    /// Whether the condensing code is unrolled over the stages (else a loop).
+    pub const UNROLLED: bool = true;
+    /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`.
+    #[allow(clippy::all)]
+    const FACTOR: [[f64; 8usize]; 8usize] = [
+        [0.9197236031098237f64, 0f64, 0f64, 0f64, 0f64, 0f64, 0f64, 0f64],
+        [
+            -0.13912885547796525f64,
+            0.9078200048726202f64,
+            0f64,
+            0f64,
+            0f64,
+            0f64,
+            0f64,
+            0f64,
+        ],
+        [
+            -0.41876796831619834f64,
+            -0.07835856072308069f64,
+            1.036063038459062f64,
+            0f64,
+            0f64,
+            0f64,
+            0f64,
+            0f64,
+        ],
+        [
+            -0.06300313782986315f64,
+            -0.43805153581452905f64,
+            -0.05206373553551552f64,
+            1.029360664766762f64,
+            0f64,
+            0f64,
+            0f64,
+            0f64,
+        ],
+        [
+            -0.5106219660236063f64,
+            -0.02686775884836226f64,
+            -0.23424793889882348f64,
+            -0.024086837124591018f64,
+            1.16886733095624f64,
+            0f64,
+            0f64,
+            0f64,
+        ],
+        [
+            -0.02956284545211637f64,
+            -0.5194205140220525f64,
+            -0.02776997051909156f64,
+            -0.24136145633844627f64,
+            -0.013551399916242364f64,
+            1.167590441403457f64,
+            0f64,
+            0f64,
+        ],
+        [
+            -0.2857362442693823f64,
+            -0.005809602816743644f64,
+            -0.4684510671928124f64,
+            -0.0057860783651056315f64,
+            -0.40921894666817055f64,
+            -0.002650486796768712f64,
+            0.30257232919243265f64,
+            0f64,
+        ],
+        [
+            -0.01779050919903719f64,
+            -0.28967544429984937f64,
+            -0.024784875753076627f64,
+            -0.4728936430182695f64,
+            -0.02086761042554055f64,
+            -0.4117400500258073f64,
+            -0.0018963994833154647f64,
+            0.30311061535012873f64,
+        ],
+    ];
+}
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for RateLimited<T> {
+    fn default() -> Self {
+        Self {
+            solver: ::mpc_runtime::__private::Solver::new(RateLimitedKernels::default()),
+        }
+    }
+}
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
+    /// Forgets the previous solution: the next solve starts cold, from zero moves.
+    pub fn reset(&mut self) {
+        self.solver.reset();
+    }
+    /// The moves of the last successful solve.
+    pub fn moves(&self) -> [RateLimitedInput<T>; 4usize] {
+        self.solver.moves().map(RateLimitedInput::from_array)
+    }
+    ///The moves the next solve would start from (a linear model's solve does not use them): the last answer's, or what [`Self::set_moves`] set.
+    pub fn start_moves(&self) -> [RateLimitedInput<T>; 4usize] {
+        self.solver.start_moves().map(RateLimitedInput::from_array)
+    }
+    ///Sets the moves the next solve starts from (a linear model's solve does not use them).
+    pub fn set_moves(&mut self, moves: &[RateLimitedInput<T>; 4usize]) {
+        self.solver.set_start(moves.map(|m| m.to_array()));
+    }
+    /// The QP of the last linearisation (the tests compare it with the witness's); after
+    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 8usize, 6usize> {
+        self.solver.qp()
+    }
+    /// The QP a solve would build at `moves`: the model linearised and condensed along
+    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+    /// at the iterate before its answer when it stopped on the gradient alone).
+    /// Changes the linearisation, not the moves or the warm start.
+    pub fn qp_at(
+        &mut self,
+        state: &RateLimitedState<T>,
+        moves: &[[T; 2usize]; 4usize],
+        reference: &RateLimitedReference<T>,
+        params: &RateLimitedParams<T>,
+    ) -> Result<
+        &::mpc_runtime::qp::QpProblem<T, 8usize, 6usize>,
+        ::mpc_runtime::mpc::SolveError,
+    > {
+        self.solver.qp_at(moves, state, reference, params)
+    }
+    /// The objective of `moves` from `state`: the cost of the declared problem with
+    /// the model simulated, the soft bounds' slacks at their smallest (the
+    /// violations), and the penalties summed over their arrays' entries.
+    pub fn objective(
+        state: &RateLimitedState<T>,
+        moves: &[[T; 2usize]; 4usize],
+        reference: &RateLimitedReference<T>,
+        params: &RateLimitedParams<T>,
+    ) -> T {
+        <RateLimitedKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            2usize,
+            4usize,
+            8usize,
+            6usize,
+        >>::predict(moves, state, reference, params)
+            .0
+    }
+    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+    /// where the objective is differentiable (a soft bound exactly at its limit takes
+    /// the side without its slack), by the adjoint: one pass simulating `moves` with
+    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+    /// gradient back. Overwrites the controller's linearisation (not its moves).
+    pub fn objective_gradient(
+        &mut self,
+        state: &RateLimitedState<T>,
+        moves: &[[T; 2usize]; 4usize],
+        reference: &RateLimitedReference<T>,
+        params: &RateLimitedParams<T>,
+    ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
+        <RateLimitedKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            2usize,
+            4usize,
+            8usize,
+            6usize,
+        >>::check(state, reference, params)?;
+        let (_, grad) = <RateLimitedKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            2usize,
+            4usize,
+            8usize,
+            6usize,
+        >>::value_and_gradient(
+            &mut self.solver.kernels,
+            moves,
+            state,
+            reference,
+            params,
+        )?;
+        Ok(::core::array::from_fn(|c| grad[c / 2usize][c % 2usize]))
     }
     ///Solves one step: solves the QP of the linear model exactly. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    #[allow(clippy::all, unused_variables, unused_mut)]
     pub fn solve(
         &mut self,
         state: &RateLimitedState<T>,
         reference: &RateLimitedReference<T>,
         params: &RateLimitedParams<T>,
     ) -> Result<RateLimitedStep<T>, ::mpc_runtime::mpc::SolveError> {
-        use ::mpc_runtime::mpc::SolveError;
-        Self::check(state, reference, params)?;
-        let warm = self.solver.warm_start();
-        self.ubar.copy_from_slice(self.start.as_flattened());
-        let mut merit = self.linearize_at(state, reference, params)?;
-        let mut operations = RateLimited::GENERATED_OPERATIONS;
-        let to_moves = |u: &[T; 8usize]| -> [[T; 2usize]; 4usize] {
-            ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * 2usize + i]))
-        };
-        let mut iterations = 0;
-        let mut qp_iterations = 0;
-        let mut qp_operations = 0;
-        let mut step_length = <T as ::mpc_runtime::Real>::ONE;
-        let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
-        let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
-        let mut converged = false;
-        loop {
-            if false && iterations > 0 {
-                let z0 = self.nominal_point();
-                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                if kkt <= <T as ::mpc_runtime::Scalar>::constant(0.0) {
-                    converged = true;
-                    break;
-                }
-            }
-            if iterations == 1usize {
-                break;
-            }
-            let solution = *self
-                .solver
-                .solve_factored(
-                    &self.qp,
-                    &self.factor,
-                    ::mpc_runtime::qp::Start::Previous,
-                );
-            qp_operations += self.solver.operations();
-            qp_iterations += solution.iterations;
-            if let Some(e) = SolveError::from_qp(solution.status) {
-                if iterations == 0 {
-                    return Err(e);
-                }
-                break;
-            }
-            let qp_converged = solution.status == ::mpc_runtime::qp::QpStatus::Solved;
-            max_row_violation = solution.max_row_violation;
-            self.z = solution.z;
-            self.y_bounds = solution.y_bounds;
-            self.y_rows = solution.y_rows;
-            let qp_objective = solution.objective;
-            iterations += 1;
-            if !false {
-                let z0 = self.nominal_point();
-                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                for c in 0..8usize {
-                    self.ubar[c] = self.z[c];
-                }
-                converged = qp_converged;
-                break;
-            }
-            let z0 = self.nominal_point();
-            let predicted = self.qp.objective(&z0) - qp_objective;
-            let small = T::from_f64(1e-12)
-                * (<T as ::mpc_runtime::Real>::ONE + ::mpc_runtime::Real::abs(merit));
-            let start = self.ubar;
-            let enough = |trial_merit: T, alpha: T| {
-                trial_merit <= merit - T::from_f64(1e-4) * alpha * predicted
-                    || predicted <= small
-            };
-            let mut alpha = <T as ::mpc_runtime::Real>::ONE;
-            let mut trial: [T; 8usize] = ::core::array::from_fn(|c| self.z[c]);
-            self.ubar = trial;
-            let full = self.linearize_at(state, reference, params);
-            operations += RateLimited::GENERATED_OPERATIONS;
-            let mut trial_merit = full.unwrap_or(<T as ::mpc_runtime::Real>::INFINITY);
-            let mut linearised = full.is_ok();
-            if !enough(trial_merit, alpha) {
-                linearised = false;
-                for _ in 1..30 {
-                    alpha = alpha * T::from_f64(0.5);
-                    for c in 0..8usize {
-                        trial[c] = start[c] + alpha * (self.z[c] - start[c]);
-                    }
-                    trial_merit = Self::objective(
-                        state,
-                        &to_moves(&trial),
-                        reference,
-                        params,
-                    );
-                    operations += RateLimited::OBJECTIVE_OPERATIONS;
-                    if enough(trial_merit, alpha) {
-                        break;
-                    }
-                }
-            }
-            step_length = alpha;
-            self.ubar = trial;
-            merit = trial_merit;
-            if !linearised {
-                operations += RateLimited::GENERATED_OPERATIONS;
-                if self.linearize_at(state, reference, params).is_err() {
-                    self.solver.restore_warm_start(&warm);
-                    return Err(SolveError::ModelNonFinite);
-                }
-            }
-        }
-        let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
-        {
-            let p = params.scalars();
-            for j in 0..4usize {
-                for i in 0..2usize {
-                    let v = j * 2usize + i;
-                    let (mut lo, mut hi) = (self.qp.lb[v], self.qp.ub[v]);
-                    if j > 0 && i == 0usize {
-                        lo = ::mpc_runtime::Real::max(
-                            lo,
-                            self.moves[j - 1][i] + -p[0usize],
-                        );
-                        hi = ::mpc_runtime::Real::min(
-                            hi,
-                            self.moves[j - 1][i] + p[0usize],
-                        );
-                    }
-                    if j > 0 && i == 1usize {
-                        lo = ::mpc_runtime::Real::max(
-                            lo,
-                            self.moves[j - 1][i] + -p[0usize],
-                        );
-                        hi = ::mpc_runtime::Real::min(
-                            hi,
-                            self.moves[j - 1][i] + p[0usize],
-                        );
-                    }
-                    self.moves[j][i] = ::mpc_runtime::Real::min(
-                        ::mpc_runtime::Real::max(self.ubar[v], lo),
-                        hi,
-                    );
-                    bound_projection = ::mpc_runtime::Real::max(
-                        bound_projection,
-                        ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
-                    );
-                }
-            }
-        }
-        let projected = bound_projection != <T as ::mpc_runtime::Real>::ZERO || !false;
-        let mut states: [RateLimitedState<T>; 12usize] = ::core::array::from_fn(|k| RateLimitedState::from_array(
-            self.xbar[k + 1],
-        ));
-        let mut objective = merit;
-        if projected {
-            operations += RateLimited::OBJECTIVE_OPERATIONS;
-            let (value, predicted) = Self::predict(
-                state,
-                &self.moves,
-                reference,
-                params,
-            );
-            objective = value;
-            states = predicted.map(RateLimitedState::from_array);
-        }
-        let slacks: [T; 0usize] = if false {
-            let z0 = self.nominal_point();
-            ::core::array::from_fn(|s| z0[8usize + s])
-        } else {
-            ::core::array::from_fn(|s| self.z[8usize + s])
-        };
-        self.start = self.moves;
-        ::mpc_runtime::mpc::WarmStart::Shift.apply(&mut self.start);
-        let status = if converged {
-            ::mpc_runtime::mpc::Status::Converged
-        } else {
-            ::mpc_runtime::mpc::Status::MaxIterations
-        };
-        Ok(RateLimitedStep {
-            input: RateLimitedInput::from_array(self.moves[0]),
-            moves: self.moves.map(RateLimitedInput::from_array),
-            states,
-            slacks,
-            objective,
-            iterations,
-            qp_iterations,
-            kkt_residual: kkt,
-            step_length,
-            status,
-            max_row_violation,
-            bound_projection,
-            operations: operations + qp_operations,
-        })
+        self.solver
+            .solve_once(::mpc_runtime::mpc::WarmStart::Shift, state, reference, params)
+            .map(::mpc_runtime::__private::step)
     }
 }
 #[allow(clippy::identity_op)]
@@ -1995,9 +1731,12 @@ for RateLimited<T> {
         if moves.len() != 8usize {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
-        self.start = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
-            moves[j * 2usize + i]
-        }));
+        self.solver
+            .set_start(
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    moves[j * 2usize + i]
+                })),
+            );
         Ok(())
     }
     fn reset(&mut self) {

@@ -7,19 +7,16 @@
 ///The controller's workspace: its QP (18 variables, 12 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`SoftCircle::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct SoftCircle<T = f64> {
-    qp: ::mpc_runtime::qp::QpProblem<T, 18usize, 12usize>,
-    solver: ::mpc_runtime::qp::SoftQpSolver<T, 18usize, 6usize, 12usize>,
-    moves: [[T; 2usize]; 3usize],
-    start: [[T; 2usize]; 3usize],
-    ubar: [T; 6usize],
-    xbar: [[T; 2usize]; 13usize],
-    jac: [[T; 0usize]; 12usize],
-    obs: [[T; 3usize]; 12usize],
-    obs_jac: [[T; 2usize]; 12usize],
-    offset: [T; 12usize],
-    z: [T; 18usize],
-    y_bounds: [T; 18usize],
-    y_rows: [T; 12usize],
+    solver: ::mpc_runtime::__private::Solver<
+        T,
+        SoftCircleKernels<T>,
+        ::mpc_runtime::qp::SoftQpSolver<T, 18usize, 6usize, 12usize>,
+        2usize,
+        3usize,
+        6usize,
+        18usize,
+        12usize,
+    >,
 }
 ///The states of [`SoftCircle`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -43,6 +40,14 @@ impl<S: Copy> SoftCircleState<S> {
         }
     }
 }
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for SoftCircleState<S> {
+    fn to_array(&self) -> [S; 2usize] {
+        SoftCircleState::to_array(self)
+    }
+    fn from_array(values: [S; 2usize]) -> Self {
+        SoftCircleState::from_array(values)
+    }
+}
 ///The inputs of [`SoftCircle`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct SoftCircleInput<S = f64> {
@@ -63,6 +68,14 @@ impl<S: Copy> SoftCircleInput<S> {
             vx: values[0usize],
             vy: values[1usize],
         }
+    }
+}
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for SoftCircleInput<S> {
+    fn to_array(&self) -> [S; 2usize] {
+        SoftCircleInput::to_array(self)
+    }
+    fn from_array(values: [S; 2usize]) -> Self {
+        SoftCircleInput::from_array(values)
     }
 }
 ///The run-time parameters of [`SoftCircle`], given at each solve.
@@ -333,156 +346,101 @@ impl<T> ::mpc_runtime::mpc::Model for SoftCircle<T> {
         panic!("{} has no penalty {j}", "SoftCircle")
     }
 }
-impl SoftCircle {
-    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-    pub fn new() -> Self {
-        Self::default()
-    }
-    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing), counted in the macro (a penalty over an array for
-    /// one entry).
-    pub const GENERATED_OPERATIONS: usize = 500usize;
-    /// Arithmetic operations of one adjoint gradient with the objective (the
-    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
-    pub const GRADIENT_OPERATIONS: usize = 588usize;
-    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
-    pub const OBJECTIVE_OPERATIONS: usize = 252usize;
-    /// Whether the condensing code is unrolled over the stages (else a loop).
-    pub const UNROLLED: bool = true;
+///The kernels of [`SoftCircle`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct SoftCircleKernels<T> {
+    xbar: [[T; 2usize]; 13usize],
+    jac: [[T; 0usize]; 12usize],
+    obs: [[T; 3usize]; 12usize],
+    obs_jac: [[T; 2usize]; 12usize],
+    offset: [T; 12usize],
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for SoftCircle<T> {
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for SoftCircleKernels<T> {
     fn default() -> Self {
-        let mut c = Self {
-            qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
-            solver: ::core::default::Default::default(),
-            moves: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize],
-            start: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize],
-            ubar: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
+        Self {
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 13usize],
             jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 12usize],
             obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 12usize],
             obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 12usize],
             offset: [<T as ::mpc_runtime::Real>::ZERO; 12usize],
-            z: [<T as ::mpc_runtime::Real>::ZERO; 18usize],
-            y_bounds: [<T as ::mpc_runtime::Real>::ZERO; 18usize],
-            y_rows: [<T as ::mpc_runtime::Real>::ZERO; 12usize],
-        };
-        c.init();
-        c
-    }
-}
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
-    #[allow(clippy::all)]
-    fn init(&mut self) {
-        self.qp.h[0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            1.4000000000000001,
-        );
-        self.qp.h[1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.h[0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.h[1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            1.4000000000000001,
-        );
-        self.qp.h[2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            1.0999999999999999,
-        );
-        self.qp.h[0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            1.0999999999999999,
-        );
-        self.qp.h[2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.h[1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.h[2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(1.3);
-        self.qp.h[3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.h[0usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.h[3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            1.0999999999999999,
-        );
-        self.qp.h[1usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            1.0999999999999999,
-        );
-        self.qp.h[3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.h[2usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.h[3usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(1.3);
-        self.qp.h[4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(5.5);
-        self.qp.h[0usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(5.5);
-        self.qp.h[4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.h[1usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.h[4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(5.5);
-        self.qp.h[2usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(5.5);
-        self.qp.h[4usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.h[3usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.h[4usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
-            38.69999999999999,
-        );
-        self.qp.h[5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.h[0usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.h[5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(5.5);
-        self.qp.h[1usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(5.5);
-        self.qp.h[5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.h[2usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.h[5usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(5.5);
-        self.qp.h[3usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(5.5);
-        self.qp.h[5usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.h[4usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.h[5usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
-            38.69999999999999,
-        );
-        self.qp.a[0usize + 0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.a[0usize + 0usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.a[0usize + 0usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.a[0usize + 0usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.a[0usize + 1usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.qp.a[0usize + 1usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        for k in 0..12usize {
-            let (v, r) = (6usize + 0usize + k, 0usize + k);
-            self.qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(0.4);
-            self.qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
-            self.qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            self.qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
         }
     }
-    /// Forgets the previous solution: the next solve starts cold, from zero moves.
-    pub fn reset(&mut self) {
-        self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize];
-        self.start = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize];
-        self.solver.reset();
+}
+#[allow(clippy::all, unused_variables, unused_mut)]
+impl<
+    T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+> ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 18usize, 12usize>
+for SoftCircleKernels<T> {
+    type State = SoftCircleState<T>;
+    type Reference = SoftCircleReference<T>;
+    type Params = SoftCircleParams<T>;
+    type States = [[T; 2usize]; 12usize];
+    const LINEARIZATION_OPERATIONS: usize = SoftCircle::GENERATED_OPERATIONS;
+    const GRADIENT_OPERATIONS: usize = SoftCircle::GRADIENT_OPERATIONS;
+    const OBJECTIVE_OPERATIONS: usize = SoftCircle::OBJECTIVE_OPERATIONS;
+    fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 18usize, 12usize>) {
+        qp.h[0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            1.4000000000000001,
+        );
+        qp.h[1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.h[0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.h[1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            1.4000000000000001,
+        );
+        qp.h[2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
+            1.0999999999999999,
+        );
+        qp.h[0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
+            1.0999999999999999,
+        );
+        qp.h[2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.h[1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.h[2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(1.3);
+        qp.h[3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.h[0usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.h[3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
+            1.0999999999999999,
+        );
+        qp.h[1usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
+            1.0999999999999999,
+        );
+        qp.h[3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.h[2usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.h[3usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(1.3);
+        qp.h[4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(5.5);
+        qp.h[0usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(5.5);
+        qp.h[4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.h[1usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.h[4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(5.5);
+        qp.h[2usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(5.5);
+        qp.h[4usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.h[3usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.h[4usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(38.69999999999999);
+        qp.h[5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.h[0usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.h[5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(5.5);
+        qp.h[1usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(5.5);
+        qp.h[5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.h[2usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.h[5usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(5.5);
+        qp.h[3usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(5.5);
+        qp.h[5usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.h[4usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.h[5usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(38.69999999999999);
+        qp.a[0usize + 0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[0usize + 0usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[0usize + 0usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[0usize + 0usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[0usize + 1usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.a[0usize + 1usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        for k in 0..12usize {
+            let (v, r) = (6usize + 0usize + k, 0usize + k);
+            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(0.4);
+            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
+            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
+        }
     }
-    ///The moves of the last successful solve.
-    pub fn moves(&self) -> [SoftCircleInput<T>; 3usize] {
-        self.moves.map(SoftCircleInput::from_array)
-    }
-    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
-    pub fn start_moves(&self) -> [SoftCircleInput<T>; 3usize] {
-        self.start.map(SoftCircleInput::from_array)
-    }
-    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
-    pub fn set_moves(&mut self, moves: &[SoftCircleInput<T>; 3usize]) {
-        self.start = moves.map(|m| m.to_array());
-    }
-    /// The QP of the last linearisation (the tests compare it with the witness's); after
-    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
-    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 18usize, 12usize> {
-        &self.qp
-    }
-    /// The QP a solve would build at `moves`: the model linearised and condensed along
-    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
-    /// at the iterate before its answer when it stopped on the gradient alone).
-    /// Changes the linearisation, not the moves or the warm start.
-    pub fn qp_at(
-        &mut self,
-        state: &SoftCircleState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &SoftCircleReference<T>,
-        params: &SoftCircleParams<T>,
-    ) -> Result<
-        &::mpc_runtime::qp::QpProblem<T, 18usize, 12usize>,
-        ::mpc_runtime::mpc::SolveError,
-    > {
-        Self::check(state, reference, params)?;
-        self.ubar.copy_from_slice(moves.as_flattened());
-        self.linearize_at(state, reference, params)?;
-        Ok(&self.qp)
-    }
-    /// `Err` for a non-finite argument.
     fn check(
         state: &SoftCircleState<T>,
         reference: &SoftCircleReference<T>,
@@ -506,14 +464,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
         }
         Ok(())
     }
-    /// Simulates and linearises the model along the nominal moves `self.ubar`,
-    /// evaluates the penalties, condenses, and sets the QP's bounds; returns the
-    /// objective of the nominal moves, [`Self::objective`]'s sums in its order, from
-    /// the values the linearisation computes anyway (the SQP's line search needs no
-    /// other pass at a point it linearises).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    fn linearize_at(
+    fn linearize(
         &mut self,
+        moves: &[[T; 2usize]; 3usize],
         state: &SoftCircleState<T>,
         reference: &SoftCircleReference<T>,
         params: &SoftCircleParams<T>,
@@ -528,8 +481,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
         let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..12usize {
-            let m = k.min(2usize);
-            let u: [T; 2usize] = ::core::array::from_fn(|i| self.ubar[m * 2usize + i]);
+            let u = moves[k.min(2usize)];
             let (next, jac) = SoftCircle::linearize(&self.xbar[k], &u, &p);
             finite_model = finite_model & finite(&jac);
             self.jac[k] = jac;
@@ -546,14 +498,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
                     += <T as ::mpc_runtime::Scalar>::constant(20.0) * v
                         + <T as ::mpc_runtime::Scalar>::constant(0.2) * v * v;
             }
-            if k + 1 == 12usize {}
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             self.xbar[k + 1] = next;
         }
-        let moves: [[T; 2usize]; 3usize] = ::core::array::from_fn(|j| ::core::array::from_fn(|
-            i|
-        self.ubar[j * 2usize + i]));
         for j in 0..3usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
@@ -573,13 +521,23 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
         if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
+        Ok(cost)
+    }
+    fn condense(
+        &mut self,
+        qp: &mut ::mpc_runtime::qp::QpProblem<T, 18usize, 12usize>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &SoftCircleReference<T>,
+    ) {
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
         {
-            let c0: T = self.ubar[0usize];
-            let c1: T = self.ubar[1usize];
-            let c2: T = self.ubar[2usize];
-            let c3: T = self.ubar[3usize];
-            let c4: T = self.ubar[4usize];
-            let c5: T = self.ubar[5usize];
+            let c0: T = moves[0usize][0usize];
+            let c1: T = moves[0usize][1usize];
+            let c2: T = moves[1usize][0usize];
+            let c3: T = moves[1usize][1usize];
+            let c4: T = moves[2usize][0usize];
+            let c5: T = moves[2usize][1usize];
             let c6: T = uref[0usize];
             let c7: T = uref[1usize];
             let c13: T = c6 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
@@ -976,344 +934,137 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
             let c528: T = <T as ::mpc_runtime::Scalar>::constant(9.999999999999998)
                 * c525;
             let c529: T = c483 + c528;
-            self.qp.g[0usize] = c516;
-            self.qp.g[1usize] = c526;
-            self.qp.g[2usize] = c518;
-            self.qp.g[3usize] = c527;
-            self.qp.g[4usize] = c521;
-            self.qp.g[5usize] = c529;
-            self.qp.a[0usize + 0usize][0usize] = c40;
-            self.qp.a[0usize + 0usize][1usize] = c41;
+            qp.g[0usize] = c516;
+            qp.g[1usize] = c526;
+            qp.g[2usize] = c518;
+            qp.g[3usize] = c527;
+            qp.g[4usize] = c521;
+            qp.g[5usize] = c529;
+            qp.a[0usize + 0usize][0usize] = c40;
+            qp.a[0usize + 0usize][1usize] = c41;
             self.offset[0usize + 0usize] = c45;
-            self.qp.a[0usize + 1usize][0usize] = c65;
-            self.qp.a[0usize + 1usize][1usize] = c66;
-            self.qp.a[0usize + 1usize][2usize] = c65;
-            self.qp.a[0usize + 1usize][3usize] = c66;
+            qp.a[0usize + 1usize][0usize] = c65;
+            qp.a[0usize + 1usize][1usize] = c66;
+            qp.a[0usize + 1usize][2usize] = c65;
+            qp.a[0usize + 1usize][3usize] = c66;
             self.offset[0usize + 1usize] = c74;
-            self.qp.a[0usize + 2usize][0usize] = c97;
-            self.qp.a[0usize + 2usize][1usize] = c98;
-            self.qp.a[0usize + 2usize][2usize] = c97;
-            self.qp.a[0usize + 2usize][3usize] = c98;
-            self.qp.a[0usize + 2usize][4usize] = c97;
-            self.qp.a[0usize + 2usize][5usize] = c98;
+            qp.a[0usize + 2usize][0usize] = c97;
+            qp.a[0usize + 2usize][1usize] = c98;
+            qp.a[0usize + 2usize][2usize] = c97;
+            qp.a[0usize + 2usize][3usize] = c98;
+            qp.a[0usize + 2usize][4usize] = c97;
+            qp.a[0usize + 2usize][5usize] = c98;
             self.offset[0usize + 2usize] = c110;
-            self.qp.a[0usize + 3usize][0usize] = c133;
-            self.qp.a[0usize + 3usize][1usize] = c134;
-            self.qp.a[0usize + 3usize][2usize] = c133;
-            self.qp.a[0usize + 3usize][3usize] = c134;
-            self.qp.a[0usize + 3usize][4usize] = c135;
-            self.qp.a[0usize + 3usize][5usize] = c136;
+            qp.a[0usize + 3usize][0usize] = c133;
+            qp.a[0usize + 3usize][1usize] = c134;
+            qp.a[0usize + 3usize][2usize] = c133;
+            qp.a[0usize + 3usize][3usize] = c134;
+            qp.a[0usize + 3usize][4usize] = c135;
+            qp.a[0usize + 3usize][5usize] = c136;
             self.offset[0usize + 3usize] = c148;
-            self.qp.a[0usize + 4usize][0usize] = c177;
-            self.qp.a[0usize + 4usize][1usize] = c178;
-            self.qp.a[0usize + 4usize][2usize] = c177;
-            self.qp.a[0usize + 4usize][3usize] = c178;
-            self.qp.a[0usize + 4usize][4usize] = c179;
-            self.qp.a[0usize + 4usize][5usize] = c180;
+            qp.a[0usize + 4usize][0usize] = c177;
+            qp.a[0usize + 4usize][1usize] = c178;
+            qp.a[0usize + 4usize][2usize] = c177;
+            qp.a[0usize + 4usize][3usize] = c178;
+            qp.a[0usize + 4usize][4usize] = c179;
+            qp.a[0usize + 4usize][5usize] = c180;
             self.offset[0usize + 4usize] = c192;
-            self.qp.a[0usize + 5usize][0usize] = c223;
-            self.qp.a[0usize + 5usize][1usize] = c224;
-            self.qp.a[0usize + 5usize][2usize] = c223;
-            self.qp.a[0usize + 5usize][3usize] = c224;
-            self.qp.a[0usize + 5usize][4usize] = c225;
-            self.qp.a[0usize + 5usize][5usize] = c226;
+            qp.a[0usize + 5usize][0usize] = c223;
+            qp.a[0usize + 5usize][1usize] = c224;
+            qp.a[0usize + 5usize][2usize] = c223;
+            qp.a[0usize + 5usize][3usize] = c224;
+            qp.a[0usize + 5usize][4usize] = c225;
+            qp.a[0usize + 5usize][5usize] = c226;
             self.offset[0usize + 5usize] = c238;
-            self.qp.a[0usize + 6usize][0usize] = c268;
-            self.qp.a[0usize + 6usize][1usize] = c269;
-            self.qp.a[0usize + 6usize][2usize] = c268;
-            self.qp.a[0usize + 6usize][3usize] = c269;
-            self.qp.a[0usize + 6usize][4usize] = c270;
-            self.qp.a[0usize + 6usize][5usize] = c271;
+            qp.a[0usize + 6usize][0usize] = c268;
+            qp.a[0usize + 6usize][1usize] = c269;
+            qp.a[0usize + 6usize][2usize] = c268;
+            qp.a[0usize + 6usize][3usize] = c269;
+            qp.a[0usize + 6usize][4usize] = c270;
+            qp.a[0usize + 6usize][5usize] = c271;
             self.offset[0usize + 6usize] = c283;
-            self.qp.a[0usize + 7usize][0usize] = c314;
-            self.qp.a[0usize + 7usize][1usize] = c315;
-            self.qp.a[0usize + 7usize][2usize] = c314;
-            self.qp.a[0usize + 7usize][3usize] = c315;
-            self.qp.a[0usize + 7usize][4usize] = c316;
-            self.qp.a[0usize + 7usize][5usize] = c317;
+            qp.a[0usize + 7usize][0usize] = c314;
+            qp.a[0usize + 7usize][1usize] = c315;
+            qp.a[0usize + 7usize][2usize] = c314;
+            qp.a[0usize + 7usize][3usize] = c315;
+            qp.a[0usize + 7usize][4usize] = c316;
+            qp.a[0usize + 7usize][5usize] = c317;
             self.offset[0usize + 7usize] = c329;
-            self.qp.a[0usize + 8usize][0usize] = c360;
-            self.qp.a[0usize + 8usize][1usize] = c361;
-            self.qp.a[0usize + 8usize][2usize] = c360;
-            self.qp.a[0usize + 8usize][3usize] = c361;
-            self.qp.a[0usize + 8usize][4usize] = c362;
-            self.qp.a[0usize + 8usize][5usize] = c363;
+            qp.a[0usize + 8usize][0usize] = c360;
+            qp.a[0usize + 8usize][1usize] = c361;
+            qp.a[0usize + 8usize][2usize] = c360;
+            qp.a[0usize + 8usize][3usize] = c361;
+            qp.a[0usize + 8usize][4usize] = c362;
+            qp.a[0usize + 8usize][5usize] = c363;
             self.offset[0usize + 8usize] = c375;
-            self.qp.a[0usize + 9usize][0usize] = c406;
-            self.qp.a[0usize + 9usize][1usize] = c407;
-            self.qp.a[0usize + 9usize][2usize] = c406;
-            self.qp.a[0usize + 9usize][3usize] = c407;
-            self.qp.a[0usize + 9usize][4usize] = c408;
-            self.qp.a[0usize + 9usize][5usize] = c409;
+            qp.a[0usize + 9usize][0usize] = c406;
+            qp.a[0usize + 9usize][1usize] = c407;
+            qp.a[0usize + 9usize][2usize] = c406;
+            qp.a[0usize + 9usize][3usize] = c407;
+            qp.a[0usize + 9usize][4usize] = c408;
+            qp.a[0usize + 9usize][5usize] = c409;
             self.offset[0usize + 9usize] = c421;
-            self.qp.a[0usize + 10usize][0usize] = c452;
-            self.qp.a[0usize + 10usize][1usize] = c453;
-            self.qp.a[0usize + 10usize][2usize] = c452;
-            self.qp.a[0usize + 10usize][3usize] = c453;
-            self.qp.a[0usize + 10usize][4usize] = c454;
-            self.qp.a[0usize + 10usize][5usize] = c455;
+            qp.a[0usize + 10usize][0usize] = c452;
+            qp.a[0usize + 10usize][1usize] = c453;
+            qp.a[0usize + 10usize][2usize] = c452;
+            qp.a[0usize + 10usize][3usize] = c453;
+            qp.a[0usize + 10usize][4usize] = c454;
+            qp.a[0usize + 10usize][5usize] = c455;
             self.offset[0usize + 10usize] = c467;
-            self.qp.a[0usize + 11usize][0usize] = c499;
-            self.qp.a[0usize + 11usize][1usize] = c500;
-            self.qp.a[0usize + 11usize][2usize] = c499;
-            self.qp.a[0usize + 11usize][3usize] = c500;
-            self.qp.a[0usize + 11usize][4usize] = c501;
-            self.qp.a[0usize + 11usize][5usize] = c502;
+            qp.a[0usize + 11usize][0usize] = c499;
+            qp.a[0usize + 11usize][1usize] = c500;
+            qp.a[0usize + 11usize][2usize] = c499;
+            qp.a[0usize + 11usize][3usize] = c500;
+            qp.a[0usize + 11usize][4usize] = c501;
+            qp.a[0usize + 11usize][5usize] = c502;
             self.offset[0usize + 11usize] = c514;
         }
-        for a in 0..6usize {
-            let mut s = <T as ::mpc_runtime::Real>::ZERO;
-            for b in 0..6usize {
-                s += self.qp.h[a][b] * self.ubar[b];
-            }
-            self.qp.g[a] -= s;
-        }
-        let mut lo = [-<T as ::mpc_runtime::Real>::INFINITY; 2usize];
-        let mut hi = [<T as ::mpc_runtime::Real>::INFINITY; 2usize];
-        lo[0usize] = ::mpc_runtime::Real::max(
-            lo[0usize],
+    }
+    fn bounds(
+        &self,
+        qp: &mut ::mpc_runtime::qp::QpProblem<T, 18usize, 12usize>,
+        reference: &SoftCircleReference<T>,
+        params: &SoftCircleParams<T>,
+    ) {
+        let p = params.scalars();
+        let uprev = reference.previous_input.to_array();
+        let lo: [T; 2usize] = [
             <T as ::mpc_runtime::Scalar>::constant(-1.0),
-        );
-        hi[0usize] = ::mpc_runtime::Real::min(
-            hi[0usize],
-            <T as ::mpc_runtime::Scalar>::constant(1.0),
-        );
-        lo[1usize] = ::mpc_runtime::Real::max(
-            lo[1usize],
             <T as ::mpc_runtime::Scalar>::constant(-1.0),
-        );
-        hi[1usize] = ::mpc_runtime::Real::min(
-            hi[1usize],
+        ];
+        let hi: [T; 2usize] = [
             <T as ::mpc_runtime::Scalar>::constant(1.0),
-        );
+            <T as ::mpc_runtime::Scalar>::constant(1.0),
+        ];
         for j in 0..3usize {
             for i in 0..2usize {
-                self.qp.lb[j * 2usize + i] = lo[i];
-                self.qp.ub[j * 2usize + i] = hi[i];
+                qp.lb[j * 2usize + i] = lo[i];
+                qp.ub[j * 2usize + i] = hi[i];
             }
         }
         for k in 0..12usize {
             let r = 0usize + k;
-            self.qp.lba[r] = p[2usize] - self.offset[r];
+            qp.lba[r] = p[2usize] - self.offset[r];
         }
-        Ok(cost)
     }
-    /// The QP's point for the nominal moves: the moves and the smallest slacks that
-    /// hold the soft rows (the violations).
-    fn nominal_point(&self) -> [T; 18usize] {
-        let mut z = [<T as ::mpc_runtime::Real>::ZERO; 18usize];
-        z[..6usize].copy_from_slice(&self.ubar);
-        for r in 0..12usize {
-            let mut v = <T as ::mpc_runtime::Real>::ZERO;
-            for c in 0..6usize {
-                v += self.qp.a[r][c] * self.ubar[c];
-            }
-            let s = if ::mpc_runtime::Real::is_finite(self.qp.uba[r]) {
-                v - self.qp.uba[r]
-            } else {
-                self.qp.lba[r] - v
-            };
-            z[6usize + r] = ::mpc_runtime::Real::max(
-                s,
-                <T as ::mpc_runtime::Real>::ZERO,
-            );
-        }
-        z
-    }
-    /// The scaled KKT residual of the current linearisation's point (`nominal_point`)
-    /// with the multipliers `y_bounds`, `y_rows` (convention `Hz + g + y_b + A'y_r
-    /// = 0`): stationarity and complementarity over `max(1, |grad|)`, and the
-    /// violation of the increment rows. The QP models the objective exactly to first
-    /// order, so this is the problem's own KKT residual.
-    #[allow(clippy::all)]
-    fn kkt_residual(
-        &self,
-        z: &[T; 18usize],
-        y_bounds: &[T; 18usize],
-        y_rows: &[T; 12usize],
-    ) -> T {
-        let hz = self.qp.hessian_times(z);
-        let grad: [T; 18usize] = ::core::array::from_fn(|i| hz[i] + self.qp.g[i]);
-        self.kkt_residual_with(&grad, z, y_bounds, y_rows)
-    }
-    /// [`Self::kkt_residual`] with the objective's gradient `grad` at `z` given.
-    #[allow(clippy::all)]
-    fn kkt_residual_with(
-        &self,
-        grad: &[T; 18usize],
-        z: &[T; 18usize],
-        y_bounds: &[T; 18usize],
-        y_rows: &[T; 12usize],
-    ) -> T {
-        let mut grad_norm = <T as ::mpc_runtime::Real>::ONE;
-        let mut stat = <T as ::mpc_runtime::Real>::ZERO;
-        let mut compl = <T as ::mpc_runtime::Real>::ZERO;
-        let mut primal = <T as ::mpc_runtime::Real>::ZERO;
-        let mut residual: [T; 18usize] = ::core::array::from_fn(|i| {
-            grad[i] + y_bounds[i]
-        });
-        self.qp.add_rows_transpose_times(y_rows, &mut residual);
-        for i in 0..18usize {
-            let gi = grad[i];
-            grad_norm = ::mpc_runtime::Real::max(
-                grad_norm,
-                ::mpc_runtime::Real::abs(gi),
-            );
-            stat = ::mpc_runtime::Real::max(stat, ::mpc_runtime::Real::abs(residual[i]));
-            let (lb, ub, y) = (self.qp.lb[i], self.qp.ub[i], y_bounds[i]);
-            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(ub)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    y
-                        * ::mpc_runtime::Real::max(
-                            ub - z[i],
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lb)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    -y
-                        * ::mpc_runtime::Real::max(
-                            z[i] - lb,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            primal = ::mpc_runtime::Real::max(
-                primal,
-                ::mpc_runtime::Real::max(lb - z[i], z[i] - ub),
-            );
-        }
-        let values = self.qp.rows_times(z);
-        for r in 0..12usize {
-            let (lo, hi, y, v) = (self.qp.lba[r], self.qp.uba[r], y_rows[r], values[r]);
-            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(hi)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    y
-                        * ::mpc_runtime::Real::max(
-                            hi - v,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lo)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    -y
-                        * ::mpc_runtime::Real::max(
-                            v - lo,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-        }
-        for r in 12usize..12usize {
-            let (lo, hi, v) = (self.qp.lba[r], self.qp.uba[r], values[r]);
-            primal = ::mpc_runtime::Real::max(
-                primal,
-                ::mpc_runtime::Real::max(lo - v, v - hi),
-            );
-        }
-        ::mpc_runtime::Real::max(
-            ::mpc_runtime::Real::max(stat, compl) / grad_norm,
-            primal,
-        )
-    }
-    /// The objective of `moves` from `state`: the cost of the declared problem with
-    /// the model simulated, the soft bounds' slacks at their smallest (the
-    /// violations), and the penalties summed over their arrays' entries.
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    pub fn objective(
-        state: &SoftCircleState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &SoftCircleReference<T>,
-        params: &SoftCircleParams<T>,
-    ) -> T {
-        Self::predict(state, moves, reference, params).0
-    }
-    /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
-    /// that `objective` alone stores none).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    #[inline(always)]
-    fn predict(
-        state: &SoftCircleState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &SoftCircleReference<T>,
-        params: &SoftCircleParams<T>,
-    ) -> (T, [[T; 2usize]; 12usize]) {
+    fn increment_limits(params: &SoftCircleParams<T>) -> [(T, T); 2usize] {
         let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut x = state.to_array();
-        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 12usize];
-        for k in 0..12usize {
-            x = SoftCircle::step(&x, &moves[k.min(2usize)], &p);
-            states[k] = x;
-            let obs = SoftCircle::observed(&x, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
-            let v = p[2usize] - obs[2usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(20.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(0.2) * v * v;
-            }
-            if k + 1 == 12usize {}
-        }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
-        }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
-        }
-        (cost, states)
+        let (lo, hi): ([T; 2usize], [T; 2usize]) = (
+            [
+                -<T as ::mpc_runtime::Real>::INFINITY,
+                -<T as ::mpc_runtime::Real>::INFINITY,
+            ],
+            [<T as ::mpc_runtime::Real>::INFINITY, <T as ::mpc_runtime::Real>::INFINITY],
+        );
+        ::core::array::from_fn(|i| (lo[i], hi[i]))
     }
-    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
-    /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack), by the adjoint: one pass simulating `moves` with
-    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
-    /// gradient back. Overwrites the controller's linearisation (not its moves).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    pub fn objective_gradient(
-        &mut self,
-        state: &SoftCircleState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &SoftCircleReference<T>,
-        params: &SoftCircleParams<T>,
-    ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
-        Self::check(state, reference, params)?;
-        self.value_and_gradient(state, moves, reference, params).map(|(_, g)| g)
-    }
-    /// [`Self::objective`] and [`Self::objective_gradient`] in one pass (the
-    /// arguments checked by the caller).
-    #[allow(clippy::all, unused_variables, unused_mut)]
     fn value_and_gradient(
         &mut self,
-        state: &SoftCircleState<T>,
         moves: &[[T; 2usize]; 3usize],
+        state: &SoftCircleState<T>,
         reference: &SoftCircleReference<T>,
         params: &SoftCircleParams<T>,
-    ) -> Result<(T, [T; 6usize]), ::mpc_runtime::mpc::SolveError> {
+    ) -> Result<(T, [[T; 2usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
         let finite = |v: &[T]| {
             v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
         };
@@ -1341,7 +1092,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
                     += <T as ::mpc_runtime::Scalar>::constant(20.0) * v
                         + <T as ::mpc_runtime::Scalar>::constant(0.2) * v * v;
             }
-            if k + 1 == 12usize {}
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
             self.obs[k] = obs;
@@ -1369,7 +1119,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
                         * (<T as ::mpc_runtime::Scalar>::constant(20.0)
                             + <T as ::mpc_runtime::Scalar>::constant(0.4) * v);
             }
-            if k + 1 == 12usize {}
             let c: [[T; 2usize]; 3usize] = [
                 [
                     <T as ::mpc_runtime::Scalar>::constant(1.0),
@@ -1465,179 +1214,200 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
-        Ok((cost, grad))
+        Ok((
+            cost,
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i])),
+        ))
+    }
+    #[inline(always)]
+    fn predict(
+        moves: &[[T; 2usize]; 3usize],
+        state: &SoftCircleState<T>,
+        reference: &SoftCircleReference<T>,
+        params: &SoftCircleParams<T>,
+    ) -> (T, [[T; 2usize]; 12usize]) {
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut x = state.to_array();
+        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 12usize];
+        for k in 0..12usize {
+            x = SoftCircle::step(&x, &moves[k.min(2usize)], &p);
+            states[k] = x;
+            let obs = SoftCircle::observed(&x, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            let e = obs[1usize] - reference.track[k][1usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            let v = p[2usize] - obs[2usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(20.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(0.2) * v * v;
+            }
+        }
+        for j in 0..3usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+        }
+        for j in 0..3usize {
+            let e = moves[j][1usize] - uref[1usize];
+            let d = moves[j][1usize]
+                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+        }
+        (cost, states)
+    }
+    fn states(&self) -> [[T; 2usize]; 12usize] {
+        ::core::array::from_fn(|k| self.xbar[k + 1])
+    }
+}
+impl SoftCircle {
+    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+    /// derivatives, condensing), counted in the macro (a penalty over an array for
+    /// one entry).
+    pub const GENERATED_OPERATIONS: usize = 500usize;
+    /// Arithmetic operations of one adjoint gradient with the objective (the
+    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+    pub const GRADIENT_OPERATIONS: usize = 588usize;
+    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+    pub const OBJECTIVE_OPERATIONS: usize = 252usize;
+    /// Whether the condensing code is unrolled over the stages (else a loop).
+    pub const UNROLLED: bool = true;
+}
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for SoftCircle<T> {
+    fn default() -> Self {
+        Self {
+            solver: ::mpc_runtime::__private::Solver::new(SoftCircleKernels::default()),
+        }
+    }
+}
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
+    /// Forgets the previous solution: the next solve starts cold, from zero moves.
+    pub fn reset(&mut self) {
+        self.solver.reset();
+    }
+    /// The moves of the last successful solve.
+    pub fn moves(&self) -> [SoftCircleInput<T>; 3usize] {
+        self.solver.moves().map(SoftCircleInput::from_array)
+    }
+    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+    pub fn start_moves(&self) -> [SoftCircleInput<T>; 3usize] {
+        self.solver.start_moves().map(SoftCircleInput::from_array)
+    }
+    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+    pub fn set_moves(&mut self, moves: &[SoftCircleInput<T>; 3usize]) {
+        self.solver.set_start(moves.map(|m| m.to_array()));
+    }
+    /// The QP of the last linearisation (the tests compare it with the witness's); after
+    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 18usize, 12usize> {
+        self.solver.qp()
+    }
+    /// The QP a solve would build at `moves`: the model linearised and condensed along
+    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+    /// at the iterate before its answer when it stopped on the gradient alone).
+    /// Changes the linearisation, not the moves or the warm start.
+    pub fn qp_at(
+        &mut self,
+        state: &SoftCircleState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &SoftCircleReference<T>,
+        params: &SoftCircleParams<T>,
+    ) -> Result<
+        &::mpc_runtime::qp::QpProblem<T, 18usize, 12usize>,
+        ::mpc_runtime::mpc::SolveError,
+    > {
+        self.solver.qp_at(moves, state, reference, params)
+    }
+    /// The objective of `moves` from `state`: the cost of the declared problem with
+    /// the model simulated, the soft bounds' slacks at their smallest (the
+    /// violations), and the penalties summed over their arrays' entries.
+    pub fn objective(
+        state: &SoftCircleState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &SoftCircleReference<T>,
+        params: &SoftCircleParams<T>,
+    ) -> T {
+        <SoftCircleKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            2usize,
+            3usize,
+            18usize,
+            12usize,
+        >>::predict(moves, state, reference, params)
+            .0
+    }
+    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+    /// where the objective is differentiable (a soft bound exactly at its limit takes
+    /// the side without its slack), by the adjoint: one pass simulating `moves` with
+    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+    /// gradient back. Overwrites the controller's linearisation (not its moves).
+    pub fn objective_gradient(
+        &mut self,
+        state: &SoftCircleState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &SoftCircleReference<T>,
+        params: &SoftCircleParams<T>,
+    ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
+        <SoftCircleKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            2usize,
+            3usize,
+            18usize,
+            12usize,
+        >>::check(state, reference, params)?;
+        let (_, grad) = <SoftCircleKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            2usize,
+            3usize,
+            18usize,
+            12usize,
+        >>::value_and_gradient(
+            &mut self.solver.kernels,
+            moves,
+            state,
+            reference,
+            params,
+        )?;
+        Ok(::core::array::from_fn(|c| grad[c / 2usize][c % 2usize]))
     }
     ///Solves one step: runs up to 60 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    #[allow(clippy::all, unused_variables, unused_mut)]
     pub fn solve(
         &mut self,
         state: &SoftCircleState<T>,
         reference: &SoftCircleReference<T>,
         params: &SoftCircleParams<T>,
     ) -> Result<SoftCircleStep<T>, ::mpc_runtime::mpc::SolveError> {
-        use ::mpc_runtime::mpc::SolveError;
-        Self::check(state, reference, params)?;
-        let warm = self.solver.warm_start();
-        self.ubar.copy_from_slice(self.start.as_flattened());
-        let mut merit = self.linearize_at(state, reference, params)?;
-        let mut operations = SoftCircle::GENERATED_OPERATIONS;
-        let to_moves = |u: &[T; 6usize]| -> [[T; 2usize]; 3usize] {
-            ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * 2usize + i]))
-        };
-        let mut iterations = 0;
-        let mut qp_iterations = 0;
-        let mut qp_operations = 0;
-        let mut step_length = <T as ::mpc_runtime::Real>::ONE;
-        let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
-        let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
-        let mut converged = false;
-        loop {
-            if true && iterations > 0 {
-                let z0 = self.nominal_point();
-                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                if kkt <= <T as ::mpc_runtime::Scalar>::constant(0.0000000001) {
-                    converged = true;
-                    break;
-                }
-            }
-            if iterations == 60usize {
-                break;
-            }
-            let solution = *self
-                .solver
-                .solve(&self.qp, ::mpc_runtime::qp::Start::Previous);
-            qp_operations += self.solver.operations();
-            qp_iterations += solution.iterations;
-            if let Some(e) = SolveError::from_qp(solution.status) {
-                if iterations == 0 {
-                    return Err(e);
-                }
-                break;
-            }
-            let qp_converged = solution.status == ::mpc_runtime::qp::QpStatus::Solved;
-            max_row_violation = solution.max_row_violation;
-            self.z = solution.z;
-            self.y_bounds = solution.y_bounds;
-            self.y_rows = solution.y_rows;
-            let qp_objective = solution.objective;
-            iterations += 1;
-            if !true {
-                let z0 = self.nominal_point();
-                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                for c in 0..6usize {
-                    self.ubar[c] = self.z[c];
-                }
-                converged = qp_converged;
-                break;
-            }
-            let z0 = self.nominal_point();
-            let predicted = self.qp.objective(&z0) - qp_objective;
-            let small = T::from_f64(1e-12)
-                * (<T as ::mpc_runtime::Real>::ONE + ::mpc_runtime::Real::abs(merit));
-            let start = self.ubar;
-            let enough = |trial_merit: T, alpha: T| {
-                trial_merit <= merit - T::from_f64(1e-4) * alpha * predicted
-                    || predicted <= small
-            };
-            let mut alpha = <T as ::mpc_runtime::Real>::ONE;
-            let mut trial: [T; 6usize] = ::core::array::from_fn(|c| self.z[c]);
-            self.ubar = trial;
-            let full = self.linearize_at(state, reference, params);
-            operations += SoftCircle::GENERATED_OPERATIONS;
-            let mut trial_merit = full.unwrap_or(<T as ::mpc_runtime::Real>::INFINITY);
-            let mut linearised = full.is_ok();
-            if !enough(trial_merit, alpha) {
-                linearised = false;
-                for _ in 1..30 {
-                    alpha = alpha * T::from_f64(0.5);
-                    for c in 0..6usize {
-                        trial[c] = start[c] + alpha * (self.z[c] - start[c]);
-                    }
-                    trial_merit = Self::objective(
-                        state,
-                        &to_moves(&trial),
-                        reference,
-                        params,
-                    );
-                    operations += SoftCircle::OBJECTIVE_OPERATIONS;
-                    if enough(trial_merit, alpha) {
-                        break;
-                    }
-                }
-            }
-            step_length = alpha;
-            self.ubar = trial;
-            merit = trial_merit;
-            if !linearised {
-                operations += SoftCircle::GENERATED_OPERATIONS;
-                if self.linearize_at(state, reference, params).is_err() {
-                    self.solver.restore_warm_start(&warm);
-                    return Err(SolveError::ModelNonFinite);
-                }
-            }
-        }
-        let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
-        {
-            let p = params.scalars();
-            for j in 0..3usize {
-                for i in 0..2usize {
-                    let v = j * 2usize + i;
-                    let (mut lo, mut hi) = (self.qp.lb[v], self.qp.ub[v]);
-                    self.moves[j][i] = ::mpc_runtime::Real::min(
-                        ::mpc_runtime::Real::max(self.ubar[v], lo),
-                        hi,
-                    );
-                    bound_projection = ::mpc_runtime::Real::max(
-                        bound_projection,
-                        ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
-                    );
-                }
-            }
-        }
-        let projected = bound_projection != <T as ::mpc_runtime::Real>::ZERO || !true;
-        let mut states: [SoftCircleState<T>; 12usize] = ::core::array::from_fn(|k| SoftCircleState::from_array(
-            self.xbar[k + 1],
-        ));
-        let mut objective = merit;
-        if projected {
-            operations += SoftCircle::OBJECTIVE_OPERATIONS;
-            let (value, predicted) = Self::predict(
+        self.solver
+            .solve_sqp(
+                &::mpc_runtime::__private::SqpSettings {
+                    max_iter: 60usize,
+                    tol: 0.0000000001f64,
+                    warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                },
                 state,
-                &self.moves,
                 reference,
                 params,
-            );
-            objective = value;
-            states = predicted.map(SoftCircleState::from_array);
-        }
-        let slacks: [T; 12usize] = if true {
-            let z0 = self.nominal_point();
-            ::core::array::from_fn(|s| z0[6usize + s])
-        } else {
-            ::core::array::from_fn(|s| self.z[6usize + s])
-        };
-        self.start = self.moves;
-        ::mpc_runtime::mpc::WarmStart::Shift.apply(&mut self.start);
-        let status = if converged {
-            ::mpc_runtime::mpc::Status::Converged
-        } else {
-            ::mpc_runtime::mpc::Status::MaxIterations
-        };
-        Ok(SoftCircleStep {
-            input: SoftCircleInput::from_array(self.moves[0]),
-            moves: self.moves.map(SoftCircleInput::from_array),
-            states,
-            slacks,
-            objective,
-            iterations,
-            qp_iterations,
-            kkt_residual: kkt,
-            step_length,
-            status,
-            max_row_violation,
-            bound_projection,
-            operations: operations + qp_operations,
-        })
+            )
+            .map(::mpc_runtime::__private::step)
     }
 }
 #[allow(clippy::identity_op)]
@@ -1702,9 +1472,12 @@ for SoftCircle<T> {
         if moves.len() != 6usize {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
-        self.start = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
-            moves[j * 2usize + i]
-        }));
+        self.solver
+            .set_start(
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    moves[j * 2usize + i]
+                })),
+            );
         Ok(())
     }
     fn reset(&mut self) {

@@ -7,18 +7,16 @@
 ///The controller's workspace: its QP (6 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`Unicycle::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct Unicycle<T = f64> {
-    qp: ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
-    solver: ::mpc_runtime::qp::DenseQpSolver<T, 6usize, 0usize>,
-    moves: [[T; 2usize]; 3usize],
-    start: [[T; 2usize]; 3usize],
-    ubar: [T; 6usize],
-    xbar: [[T; 3usize]; 16usize],
-    jac: [[T; 6usize]; 15usize],
-    obs: [[T; 3usize]; 15usize],
-    obs_jac: [[T; 2usize]; 15usize],
-    z: [T; 6usize],
-    y_bounds: [T; 6usize],
-    y_rows: [T; 0usize],
+    solver: ::mpc_runtime::__private::Solver<
+        T,
+        UnicycleKernels<T>,
+        ::mpc_runtime::qp::DenseQpSolver<T, 6usize, 0usize>,
+        2usize,
+        3usize,
+        6usize,
+        6usize,
+        0usize,
+    >,
 }
 ///The states of [`Unicycle`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -45,6 +43,14 @@ impl<S: Copy> UnicycleState<S> {
         }
     }
 }
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize> for UnicycleState<S> {
+    fn to_array(&self) -> [S; 3usize] {
+        UnicycleState::to_array(self)
+    }
+    fn from_array(values: [S; 3usize]) -> Self {
+        UnicycleState::from_array(values)
+    }
+}
 ///The inputs of [`Unicycle`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct UnicycleInput<S = f64> {
@@ -65,6 +71,14 @@ impl<S: Copy> UnicycleInput<S> {
             v: values[0usize],
             w: values[1usize],
         }
+    }
+}
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for UnicycleInput<S> {
+    fn to_array(&self) -> [S; 2usize] {
+        UnicycleInput::to_array(self)
+    }
+    fn from_array(values: [S; 2usize]) -> Self {
+        UnicycleInput::from_array(values)
     }
 }
 ///The run-time parameters of [`Unicycle`], given at each solve.
@@ -532,89 +546,37 @@ impl<T> ::mpc_runtime::mpc::Model for Unicycle<T> {
         panic!("{} has no penalty {j}", "Unicycle")
     }
 }
-impl Unicycle {
-    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-    pub fn new() -> Self {
-        Self::default()
-    }
-    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing), counted in the macro (a penalty over an array for
-    /// one entry).
-    pub const GENERATED_OPERATIONS: usize = 4442usize;
-    /// Arithmetic operations of one adjoint gradient with the objective (the
-    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
-    pub const GRADIENT_OPERATIONS: usize = 3183usize;
-    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
-    pub const OBJECTIVE_OPERATIONS: usize = 1176usize;
-    /// Whether the condensing code is unrolled over the stages (else a loop).
-    pub const UNROLLED: bool = true;
+///The kernels of [`Unicycle`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct UnicycleKernels<T> {
+    xbar: [[T; 3usize]; 16usize],
+    jac: [[T; 6usize]; 15usize],
+    obs: [[T; 3usize]; 15usize],
+    obs_jac: [[T; 2usize]; 15usize],
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for Unicycle<T> {
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for UnicycleKernels<T> {
     fn default() -> Self {
-        let mut c = Self {
-            qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
-            solver: ::core::default::Default::default(),
-            moves: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize],
-            start: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize],
-            ubar: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
+        Self {
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
             jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
             obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
             obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-            z: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
-            y_bounds: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
-            y_rows: [<T as ::mpc_runtime::Real>::ZERO; 0usize],
-        };
-        c.init();
-        c
+        }
     }
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
-    #[allow(clippy::all)]
-    fn init(&mut self) {}
-    /// Forgets the previous solution: the next solve starts cold, from zero moves.
-    pub fn reset(&mut self) {
-        self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize];
-        self.start = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize];
-        self.solver.reset();
-    }
-    ///The moves of the last successful solve.
-    pub fn moves(&self) -> [UnicycleInput<T>; 3usize] {
-        self.moves.map(UnicycleInput::from_array)
-    }
-    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
-    pub fn start_moves(&self) -> [UnicycleInput<T>; 3usize] {
-        self.start.map(UnicycleInput::from_array)
-    }
-    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
-    pub fn set_moves(&mut self, moves: &[UnicycleInput<T>; 3usize]) {
-        self.start = moves.map(|m| m.to_array());
-    }
-    /// The QP of the last linearisation (the tests compare it with the witness's); after
-    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
-    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize> {
-        &self.qp
-    }
-    /// The QP a solve would build at `moves`: the model linearised and condensed along
-    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
-    /// at the iterate before its answer when it stopped on the gradient alone).
-    /// Changes the linearisation, not the moves or the warm start.
-    pub fn qp_at(
-        &mut self,
-        state: &UnicycleState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &UnicycleReference<T>,
-        params: &UnicycleParams<T>,
-    ) -> Result<
-        &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
-        ::mpc_runtime::mpc::SolveError,
-    > {
-        Self::check(state, reference, params)?;
-        self.ubar.copy_from_slice(moves.as_flattened());
-        self.linearize_at(state, reference, params)?;
-        Ok(&self.qp)
-    }
-    /// `Err` for a non-finite argument.
+#[allow(clippy::all, unused_variables, unused_mut)]
+impl<
+    T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+> ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 6usize, 0usize>
+for UnicycleKernels<T> {
+    type State = UnicycleState<T>;
+    type Reference = UnicycleReference<T>;
+    type Params = UnicycleParams<T>;
+    type States = [[T; 3usize]; 15usize];
+    const LINEARIZATION_OPERATIONS: usize = Unicycle::GENERATED_OPERATIONS;
+    const GRADIENT_OPERATIONS: usize = Unicycle::GRADIENT_OPERATIONS;
+    const OBJECTIVE_OPERATIONS: usize = Unicycle::OBJECTIVE_OPERATIONS;
+    fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>) {}
     fn check(
         state: &UnicycleState<T>,
         reference: &UnicycleReference<T>,
@@ -638,14 +600,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
         }
         Ok(())
     }
-    /// Simulates and linearises the model along the nominal moves `self.ubar`,
-    /// evaluates the penalties, condenses, and sets the QP's bounds; returns the
-    /// objective of the nominal moves, [`Self::objective`]'s sums in its order, from
-    /// the values the linearisation computes anyway (the SQP's line search needs no
-    /// other pass at a point it linearises).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    fn linearize_at(
+    fn linearize(
         &mut self,
+        moves: &[[T; 2usize]; 3usize],
         state: &UnicycleState<T>,
         reference: &UnicycleReference<T>,
         params: &UnicycleParams<T>,
@@ -660,8 +617,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
         let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..15usize {
-            let m = k.min(2usize);
-            let u: [T; 2usize] = ::core::array::from_fn(|i| self.ubar[m * 2usize + i]);
+            let u = moves[k.min(2usize)];
             let (next, jac) = Unicycle::linearize(&self.xbar[k], &u, &p);
             finite_model = finite_model & finite(&jac);
             self.jac[k] = jac;
@@ -674,14 +630,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
             cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
             let e = obs[2usize] - reference.track[k][2usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(0.5) * e * e;
-            if k + 1 == 15usize {}
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             self.xbar[k + 1] = next;
         }
-        let moves: [[T; 2usize]; 3usize] = ::core::array::from_fn(|j| ::core::array::from_fn(|
-            i|
-        self.ubar[j * 2usize + i]));
         for j in 0..3usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
@@ -701,13 +653,23 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
         if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
+        Ok(cost)
+    }
+    fn condense(
+        &mut self,
+        qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &UnicycleReference<T>,
+    ) {
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
         {
-            let c0: T = self.ubar[0usize];
-            let c1: T = self.ubar[1usize];
-            let c2: T = self.ubar[2usize];
-            let c3: T = self.ubar[3usize];
-            let c4: T = self.ubar[4usize];
-            let c5: T = self.ubar[5usize];
+            let c0: T = moves[0usize][0usize];
+            let c1: T = moves[0usize][1usize];
+            let c2: T = moves[1usize][0usize];
+            let c3: T = moves[1usize][1usize];
+            let c4: T = moves[2usize][0usize];
+            let c5: T = moves[2usize][1usize];
             let c6: T = uref[0usize];
             let c7: T = uref[1usize];
             let c8: T = uprev[0usize];
@@ -3061,279 +3023,91 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
             let c2642: T = c2626 + <T as ::mpc_runtime::Scalar>::constant(0.13);
             let c2644: T = c2630
                 + <T as ::mpc_runtime::Scalar>::constant(1.6900000000000002);
-            self.qp.h[0usize][0usize] = c2578;
-            self.qp.h[1usize][0usize] = c2583;
-            self.qp.h[0usize][1usize] = c2583;
-            self.qp.h[1usize][1usize] = c2634;
-            self.qp.h[2usize][0usize] = c2588;
-            self.qp.h[0usize][2usize] = c2588;
-            self.qp.h[2usize][1usize] = c2590;
-            self.qp.h[1usize][2usize] = c2590;
-            self.qp.h[2usize][2usize] = c2591;
-            self.qp.h[3usize][0usize] = c2596;
-            self.qp.h[0usize][3usize] = c2596;
-            self.qp.h[3usize][1usize] = c2636;
-            self.qp.h[1usize][3usize] = c2636;
-            self.qp.h[3usize][2usize] = c2600;
-            self.qp.h[2usize][3usize] = c2600;
-            self.qp.h[3usize][3usize] = c2637;
-            self.qp.h[4usize][0usize] = c2607;
-            self.qp.h[0usize][4usize] = c2607;
-            self.qp.h[4usize][1usize] = c2609;
-            self.qp.h[1usize][4usize] = c2609;
-            self.qp.h[4usize][2usize] = c2611;
-            self.qp.h[2usize][4usize] = c2611;
-            self.qp.h[4usize][3usize] = c2613;
-            self.qp.h[3usize][4usize] = c2613;
-            self.qp.h[4usize][4usize] = c2615;
-            self.qp.h[5usize][0usize] = c2620;
-            self.qp.h[0usize][5usize] = c2620;
-            self.qp.h[5usize][1usize] = c2641;
-            self.qp.h[1usize][5usize] = c2641;
-            self.qp.h[5usize][2usize] = c2624;
-            self.qp.h[2usize][5usize] = c2624;
-            self.qp.h[5usize][3usize] = c2642;
-            self.qp.h[3usize][5usize] = c2642;
-            self.qp.h[5usize][4usize] = c2628;
-            self.qp.h[4usize][5usize] = c2628;
-            self.qp.h[5usize][5usize] = c2644;
-            self.qp.g[0usize] = c2577;
-            self.qp.g[1usize] = c2633;
-            self.qp.g[2usize] = c2587;
-            self.qp.g[3usize] = c2635;
-            self.qp.g[4usize] = c2605;
-            self.qp.g[5usize] = c2639;
+            qp.h[0usize][0usize] = c2578;
+            qp.h[1usize][0usize] = c2583;
+            qp.h[0usize][1usize] = c2583;
+            qp.h[1usize][1usize] = c2634;
+            qp.h[2usize][0usize] = c2588;
+            qp.h[0usize][2usize] = c2588;
+            qp.h[2usize][1usize] = c2590;
+            qp.h[1usize][2usize] = c2590;
+            qp.h[2usize][2usize] = c2591;
+            qp.h[3usize][0usize] = c2596;
+            qp.h[0usize][3usize] = c2596;
+            qp.h[3usize][1usize] = c2636;
+            qp.h[1usize][3usize] = c2636;
+            qp.h[3usize][2usize] = c2600;
+            qp.h[2usize][3usize] = c2600;
+            qp.h[3usize][3usize] = c2637;
+            qp.h[4usize][0usize] = c2607;
+            qp.h[0usize][4usize] = c2607;
+            qp.h[4usize][1usize] = c2609;
+            qp.h[1usize][4usize] = c2609;
+            qp.h[4usize][2usize] = c2611;
+            qp.h[2usize][4usize] = c2611;
+            qp.h[4usize][3usize] = c2613;
+            qp.h[3usize][4usize] = c2613;
+            qp.h[4usize][4usize] = c2615;
+            qp.h[5usize][0usize] = c2620;
+            qp.h[0usize][5usize] = c2620;
+            qp.h[5usize][1usize] = c2641;
+            qp.h[1usize][5usize] = c2641;
+            qp.h[5usize][2usize] = c2624;
+            qp.h[2usize][5usize] = c2624;
+            qp.h[5usize][3usize] = c2642;
+            qp.h[3usize][5usize] = c2642;
+            qp.h[5usize][4usize] = c2628;
+            qp.h[4usize][5usize] = c2628;
+            qp.h[5usize][5usize] = c2644;
+            qp.g[0usize] = c2577;
+            qp.g[1usize] = c2633;
+            qp.g[2usize] = c2587;
+            qp.g[3usize] = c2635;
+            qp.g[4usize] = c2605;
+            qp.g[5usize] = c2639;
         }
-        for a in 0..6usize {
-            let mut s = <T as ::mpc_runtime::Real>::ZERO;
-            for b in 0..6usize {
-                s += self.qp.h[a][b] * self.ubar[b];
-            }
-            self.qp.g[a] -= s;
-        }
-        let mut lo = [-<T as ::mpc_runtime::Real>::INFINITY; 2usize];
-        let mut hi = [<T as ::mpc_runtime::Real>::INFINITY; 2usize];
-        lo[0usize] = ::mpc_runtime::Real::max(
-            lo[0usize],
+    }
+    fn bounds(
+        &self,
+        qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+        reference: &UnicycleReference<T>,
+        params: &UnicycleParams<T>,
+    ) {
+        let p = params.scalars();
+        let uprev = reference.previous_input.to_array();
+        let lo: [T; 2usize] = [
             <T as ::mpc_runtime::Scalar>::constant(0.0),
-        );
-        hi[0usize] = ::mpc_runtime::Real::min(
-            hi[0usize],
-            <T as ::mpc_runtime::Scalar>::constant(1.0),
-        );
-        lo[1usize] = ::mpc_runtime::Real::max(
-            lo[1usize],
             <T as ::mpc_runtime::Scalar>::constant(-1.5),
-        );
-        hi[1usize] = ::mpc_runtime::Real::min(
-            hi[1usize],
+        ];
+        let hi: [T; 2usize] = [
+            <T as ::mpc_runtime::Scalar>::constant(1.0),
             <T as ::mpc_runtime::Scalar>::constant(1.5),
-        );
+        ];
         for j in 0..3usize {
             for i in 0..2usize {
-                self.qp.lb[j * 2usize + i] = lo[i];
-                self.qp.ub[j * 2usize + i] = hi[i];
+                qp.lb[j * 2usize + i] = lo[i];
+                qp.ub[j * 2usize + i] = hi[i];
             }
         }
-        Ok(cost)
     }
-    /// The QP's point for the nominal moves: the moves and the smallest slacks that
-    /// hold the soft rows (the violations).
-    fn nominal_point(&self) -> [T; 6usize] {
-        let mut z = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
-        z[..6usize].copy_from_slice(&self.ubar);
-        z
-    }
-    /// The scaled KKT residual of the current linearisation's point (`nominal_point`)
-    /// with the multipliers `y_bounds`, `y_rows` (convention `Hz + g + y_b + A'y_r
-    /// = 0`): stationarity and complementarity over `max(1, |grad|)`, and the
-    /// violation of the increment rows. The QP models the objective exactly to first
-    /// order, so this is the problem's own KKT residual.
-    #[allow(clippy::all)]
-    fn kkt_residual(
-        &self,
-        z: &[T; 6usize],
-        y_bounds: &[T; 6usize],
-        y_rows: &[T; 0usize],
-    ) -> T {
-        let hz = self.qp.hessian_times(z);
-        let grad: [T; 6usize] = ::core::array::from_fn(|i| hz[i] + self.qp.g[i]);
-        self.kkt_residual_with(&grad, z, y_bounds, y_rows)
-    }
-    /// [`Self::kkt_residual`] with the objective's gradient `grad` at `z` given.
-    #[allow(clippy::all)]
-    fn kkt_residual_with(
-        &self,
-        grad: &[T; 6usize],
-        z: &[T; 6usize],
-        y_bounds: &[T; 6usize],
-        y_rows: &[T; 0usize],
-    ) -> T {
-        let mut grad_norm = <T as ::mpc_runtime::Real>::ONE;
-        let mut stat = <T as ::mpc_runtime::Real>::ZERO;
-        let mut compl = <T as ::mpc_runtime::Real>::ZERO;
-        let mut primal = <T as ::mpc_runtime::Real>::ZERO;
-        let mut residual: [T; 6usize] = ::core::array::from_fn(|i| {
-            grad[i] + y_bounds[i]
-        });
-        self.qp.add_rows_transpose_times(y_rows, &mut residual);
-        for i in 0..6usize {
-            let gi = grad[i];
-            grad_norm = ::mpc_runtime::Real::max(
-                grad_norm,
-                ::mpc_runtime::Real::abs(gi),
-            );
-            stat = ::mpc_runtime::Real::max(stat, ::mpc_runtime::Real::abs(residual[i]));
-            let (lb, ub, y) = (self.qp.lb[i], self.qp.ub[i], y_bounds[i]);
-            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(ub)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    y
-                        * ::mpc_runtime::Real::max(
-                            ub - z[i],
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lb)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    -y
-                        * ::mpc_runtime::Real::max(
-                            z[i] - lb,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            primal = ::mpc_runtime::Real::max(
-                primal,
-                ::mpc_runtime::Real::max(lb - z[i], z[i] - ub),
-            );
-        }
-        let values = self.qp.rows_times(z);
-        for r in 0..0usize {
-            let (lo, hi, y, v) = (self.qp.lba[r], self.qp.uba[r], y_rows[r], values[r]);
-            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(hi)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    y
-                        * ::mpc_runtime::Real::max(
-                            hi - v,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lo)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    -y
-                        * ::mpc_runtime::Real::max(
-                            v - lo,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-        }
-        for r in 0usize..0usize {
-            let (lo, hi, v) = (self.qp.lba[r], self.qp.uba[r], values[r]);
-            primal = ::mpc_runtime::Real::max(
-                primal,
-                ::mpc_runtime::Real::max(lo - v, v - hi),
-            );
-        }
-        ::mpc_runtime::Real::max(
-            ::mpc_runtime::Real::max(stat, compl) / grad_norm,
-            primal,
-        )
-    }
-    /// The objective of `moves` from `state`: the cost of the declared problem with
-    /// the model simulated, the soft bounds' slacks at their smallest (the
-    /// violations), and the penalties summed over their arrays' entries.
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    pub fn objective(
-        state: &UnicycleState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &UnicycleReference<T>,
-        params: &UnicycleParams<T>,
-    ) -> T {
-        Self::predict(state, moves, reference, params).0
-    }
-    /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
-    /// that `objective` alone stores none).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    #[inline(always)]
-    fn predict(
-        state: &UnicycleState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &UnicycleReference<T>,
-        params: &UnicycleParams<T>,
-    ) -> (T, [[T; 3usize]; 15usize]) {
+    fn increment_limits(params: &UnicycleParams<T>) -> [(T, T); 2usize] {
         let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut x = state.to_array();
-        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
-        for k in 0..15usize {
-            x = Unicycle::step(&x, &moves[k.min(2usize)], &p);
-            states[k] = x;
-            let obs = Unicycle::observed(&x, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
-            let e = obs[2usize] - reference.track[k][2usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(0.5) * e * e;
-            if k + 1 == 15usize {}
-        }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
-        }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
-        }
-        (cost, states)
+        let (lo, hi): ([T; 2usize], [T; 2usize]) = (
+            [
+                -<T as ::mpc_runtime::Real>::INFINITY,
+                -<T as ::mpc_runtime::Real>::INFINITY,
+            ],
+            [<T as ::mpc_runtime::Real>::INFINITY, <T as ::mpc_runtime::Real>::INFINITY],
+        );
+        ::core::array::from_fn(|i| (lo[i], hi[i]))
     }
-    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
-    /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack), by the adjoint: one pass simulating `moves` with
-    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
-    /// gradient back. Overwrites the controller's linearisation (not its moves).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    pub fn objective_gradient(
-        &mut self,
-        state: &UnicycleState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &UnicycleReference<T>,
-        params: &UnicycleParams<T>,
-    ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
-        Self::check(state, reference, params)?;
-        self.value_and_gradient(state, moves, reference, params).map(|(_, g)| g)
-    }
-    /// [`Self::objective`] and [`Self::objective_gradient`] in one pass (the
-    /// arguments checked by the caller).
-    #[allow(clippy::all, unused_variables, unused_mut)]
     fn value_and_gradient(
         &mut self,
-        state: &UnicycleState<T>,
         moves: &[[T; 2usize]; 3usize],
+        state: &UnicycleState<T>,
         reference: &UnicycleReference<T>,
         params: &UnicycleParams<T>,
-    ) -> Result<(T, [T; 6usize]), ::mpc_runtime::mpc::SolveError> {
+    ) -> Result<(T, [[T; 2usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
         let finite = |v: &[T]| {
             v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
         };
@@ -3357,7 +3131,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
             cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
             let e = obs[2usize] - reference.track[k][2usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(0.5) * e * e;
-            if k + 1 == 15usize {}
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
             self.obs[k] = obs;
@@ -3381,7 +3154,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
             dy[2usize]
                 += <T as ::mpc_runtime::Scalar>::constant(1.0)
                     * (obs[2usize] - reference.track[k][2usize]);
-            if k + 1 == 15usize {}
             let c: [[T; 3usize]; 3usize] = [
                 [
                     <T as ::mpc_runtime::Scalar>::constant(1.0),
@@ -3488,179 +3260,187 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
-        Ok((cost, grad))
+        Ok((
+            cost,
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i])),
+        ))
+    }
+    #[inline(always)]
+    fn predict(
+        moves: &[[T; 2usize]; 3usize],
+        state: &UnicycleState<T>,
+        reference: &UnicycleReference<T>,
+        params: &UnicycleParams<T>,
+    ) -> (T, [[T; 3usize]; 15usize]) {
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut x = state.to_array();
+        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
+        for k in 0..15usize {
+            x = Unicycle::step(&x, &moves[k.min(2usize)], &p);
+            states[k] = x;
+            let obs = Unicycle::observed(&x, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            let e = obs[1usize] - reference.track[k][1usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            let e = obs[2usize] - reference.track[k][2usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(0.5) * e * e;
+        }
+        for j in 0..3usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+        }
+        for j in 0..3usize {
+            let e = moves[j][1usize] - uref[1usize];
+            let d = moves[j][1usize]
+                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+        }
+        (cost, states)
+    }
+    fn states(&self) -> [[T; 3usize]; 15usize] {
+        ::core::array::from_fn(|k| self.xbar[k + 1])
+    }
+}
+impl Unicycle {
+    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+    /// derivatives, condensing), counted in the macro (a penalty over an array for
+    /// one entry).
+    pub const GENERATED_OPERATIONS: usize = 4442usize;
+    /// Arithmetic operations of one adjoint gradient with the objective (the
+    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+    pub const GRADIENT_OPERATIONS: usize = 3183usize;
+    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+    pub const OBJECTIVE_OPERATIONS: usize = 1176usize;
+    /// Whether the condensing code is unrolled over the stages (else a loop).
+    pub const UNROLLED: bool = true;
+}
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for Unicycle<T> {
+    fn default() -> Self {
+        Self {
+            solver: ::mpc_runtime::__private::Solver::new(UnicycleKernels::default()),
+        }
+    }
+}
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
+    /// Forgets the previous solution: the next solve starts cold, from zero moves.
+    pub fn reset(&mut self) {
+        self.solver.reset();
+    }
+    /// The moves of the last successful solve.
+    pub fn moves(&self) -> [UnicycleInput<T>; 3usize] {
+        self.solver.moves().map(UnicycleInput::from_array)
+    }
+    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+    pub fn start_moves(&self) -> [UnicycleInput<T>; 3usize] {
+        self.solver.start_moves().map(UnicycleInput::from_array)
+    }
+    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+    pub fn set_moves(&mut self, moves: &[UnicycleInput<T>; 3usize]) {
+        self.solver.set_start(moves.map(|m| m.to_array()));
+    }
+    /// The QP of the last linearisation (the tests compare it with the witness's); after
+    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize> {
+        self.solver.qp()
+    }
+    /// The QP a solve would build at `moves`: the model linearised and condensed along
+    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+    /// at the iterate before its answer when it stopped on the gradient alone).
+    /// Changes the linearisation, not the moves or the warm start.
+    pub fn qp_at(
+        &mut self,
+        state: &UnicycleState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &UnicycleReference<T>,
+        params: &UnicycleParams<T>,
+    ) -> Result<
+        &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+        ::mpc_runtime::mpc::SolveError,
+    > {
+        self.solver.qp_at(moves, state, reference, params)
+    }
+    /// The objective of `moves` from `state`: the cost of the declared problem with
+    /// the model simulated, the soft bounds' slacks at their smallest (the
+    /// violations), and the penalties summed over their arrays' entries.
+    pub fn objective(
+        state: &UnicycleState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &UnicycleReference<T>,
+        params: &UnicycleParams<T>,
+    ) -> T {
+        <UnicycleKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            2usize,
+            3usize,
+            6usize,
+            0usize,
+        >>::predict(moves, state, reference, params)
+            .0
+    }
+    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+    /// where the objective is differentiable (a soft bound exactly at its limit takes
+    /// the side without its slack), by the adjoint: one pass simulating `moves` with
+    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+    /// gradient back. Overwrites the controller's linearisation (not its moves).
+    pub fn objective_gradient(
+        &mut self,
+        state: &UnicycleState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &UnicycleReference<T>,
+        params: &UnicycleParams<T>,
+    ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
+        <UnicycleKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            2usize,
+            3usize,
+            6usize,
+            0usize,
+        >>::check(state, reference, params)?;
+        let (_, grad) = <UnicycleKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            2usize,
+            3usize,
+            6usize,
+            0usize,
+        >>::value_and_gradient(
+            &mut self.solver.kernels,
+            moves,
+            state,
+            reference,
+            params,
+        )?;
+        Ok(::core::array::from_fn(|c| grad[c / 2usize][c % 2usize]))
     }
     ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    #[allow(clippy::all, unused_variables, unused_mut)]
     pub fn solve(
         &mut self,
         state: &UnicycleState<T>,
         reference: &UnicycleReference<T>,
         params: &UnicycleParams<T>,
     ) -> Result<UnicycleStep<T>, ::mpc_runtime::mpc::SolveError> {
-        use ::mpc_runtime::mpc::SolveError;
-        Self::check(state, reference, params)?;
-        let warm = self.solver.warm_start();
-        self.ubar.copy_from_slice(self.start.as_flattened());
-        let mut merit = self.linearize_at(state, reference, params)?;
-        let mut operations = Unicycle::GENERATED_OPERATIONS;
-        let to_moves = |u: &[T; 6usize]| -> [[T; 2usize]; 3usize] {
-            ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * 2usize + i]))
-        };
-        let mut iterations = 0;
-        let mut qp_iterations = 0;
-        let mut qp_operations = 0;
-        let mut step_length = <T as ::mpc_runtime::Real>::ONE;
-        let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
-        let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
-        let mut converged = false;
-        loop {
-            if false && iterations > 0 {
-                let z0 = self.nominal_point();
-                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                if kkt <= <T as ::mpc_runtime::Scalar>::constant(0.0) {
-                    converged = true;
-                    break;
-                }
-            }
-            if iterations == 1usize {
-                break;
-            }
-            let solution = *self
-                .solver
-                .solve(&self.qp, ::mpc_runtime::qp::Start::Previous);
-            qp_operations += self.solver.operations();
-            qp_iterations += solution.iterations;
-            if let Some(e) = SolveError::from_qp(solution.status) {
-                if iterations == 0 {
-                    return Err(e);
-                }
-                break;
-            }
-            let qp_converged = solution.status == ::mpc_runtime::qp::QpStatus::Solved;
-            max_row_violation = solution.max_row_violation;
-            self.z = solution.z;
-            self.y_bounds = solution.y_bounds;
-            self.y_rows = solution.y_rows;
-            let qp_objective = solution.objective;
-            iterations += 1;
-            if !false {
-                let z0 = self.nominal_point();
-                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                for c in 0..6usize {
-                    self.ubar[c] = self.z[c];
-                }
-                converged = qp_converged;
-                break;
-            }
-            let z0 = self.nominal_point();
-            let predicted = self.qp.objective(&z0) - qp_objective;
-            let small = T::from_f64(1e-12)
-                * (<T as ::mpc_runtime::Real>::ONE + ::mpc_runtime::Real::abs(merit));
-            let start = self.ubar;
-            let enough = |trial_merit: T, alpha: T| {
-                trial_merit <= merit - T::from_f64(1e-4) * alpha * predicted
-                    || predicted <= small
-            };
-            let mut alpha = <T as ::mpc_runtime::Real>::ONE;
-            let mut trial: [T; 6usize] = ::core::array::from_fn(|c| self.z[c]);
-            self.ubar = trial;
-            let full = self.linearize_at(state, reference, params);
-            operations += Unicycle::GENERATED_OPERATIONS;
-            let mut trial_merit = full.unwrap_or(<T as ::mpc_runtime::Real>::INFINITY);
-            let mut linearised = full.is_ok();
-            if !enough(trial_merit, alpha) {
-                linearised = false;
-                for _ in 1..30 {
-                    alpha = alpha * T::from_f64(0.5);
-                    for c in 0..6usize {
-                        trial[c] = start[c] + alpha * (self.z[c] - start[c]);
-                    }
-                    trial_merit = Self::objective(
-                        state,
-                        &to_moves(&trial),
-                        reference,
-                        params,
-                    );
-                    operations += Unicycle::OBJECTIVE_OPERATIONS;
-                    if enough(trial_merit, alpha) {
-                        break;
-                    }
-                }
-            }
-            step_length = alpha;
-            self.ubar = trial;
-            merit = trial_merit;
-            if !linearised {
-                operations += Unicycle::GENERATED_OPERATIONS;
-                if self.linearize_at(state, reference, params).is_err() {
-                    self.solver.restore_warm_start(&warm);
-                    return Err(SolveError::ModelNonFinite);
-                }
-            }
-        }
-        let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
-        {
-            let p = params.scalars();
-            for j in 0..3usize {
-                for i in 0..2usize {
-                    let v = j * 2usize + i;
-                    let (mut lo, mut hi) = (self.qp.lb[v], self.qp.ub[v]);
-                    self.moves[j][i] = ::mpc_runtime::Real::min(
-                        ::mpc_runtime::Real::max(self.ubar[v], lo),
-                        hi,
-                    );
-                    bound_projection = ::mpc_runtime::Real::max(
-                        bound_projection,
-                        ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
-                    );
-                }
-            }
-        }
-        let projected = bound_projection != <T as ::mpc_runtime::Real>::ZERO || !false;
-        let mut states: [UnicycleState<T>; 15usize] = ::core::array::from_fn(|k| UnicycleState::from_array(
-            self.xbar[k + 1],
-        ));
-        let mut objective = merit;
-        if projected {
-            operations += Unicycle::OBJECTIVE_OPERATIONS;
-            let (value, predicted) = Self::predict(
-                state,
-                &self.moves,
-                reference,
-                params,
-            );
-            objective = value;
-            states = predicted.map(UnicycleState::from_array);
-        }
-        let slacks: [T; 0usize] = if false {
-            let z0 = self.nominal_point();
-            ::core::array::from_fn(|s| z0[6usize + s])
-        } else {
-            ::core::array::from_fn(|s| self.z[6usize + s])
-        };
-        self.start = self.moves;
-        ::mpc_runtime::mpc::WarmStart::Shift.apply(&mut self.start);
-        let status = if converged {
-            ::mpc_runtime::mpc::Status::Converged
-        } else {
-            ::mpc_runtime::mpc::Status::MaxIterations
-        };
-        Ok(UnicycleStep {
-            input: UnicycleInput::from_array(self.moves[0]),
-            moves: self.moves.map(UnicycleInput::from_array),
-            states,
-            slacks,
-            objective,
-            iterations,
-            qp_iterations,
-            kkt_residual: kkt,
-            step_length,
-            status,
-            max_row_violation,
-            bound_projection,
-            operations: operations + qp_operations,
-        })
+        self.solver
+            .solve_once(::mpc_runtime::mpc::WarmStart::Shift, state, reference, params)
+            .map(::mpc_runtime::__private::step)
     }
 }
 #[allow(clippy::identity_op)]
@@ -3725,9 +3505,12 @@ for Unicycle<T> {
         if moves.len() != 6usize {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
-        self.start = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
-            moves[j * 2usize + i]
-        }));
+        self.solver
+            .set_start(
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    moves[j * 2usize + i]
+                })),
+            );
         Ok(())
     }
     fn reset(&mut self) {
@@ -3740,21 +3523,16 @@ for Unicycle<T> {
 ///The controller's workspace: its QP (6 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`UnicycleLooped::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct UnicycleLooped<T = f64> {
-    qp: ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
-    solver: ::mpc_runtime::qp::DenseQpSolver<T, 6usize, 0usize>,
-    moves: [[T; 2usize]; 3usize],
-    start: [[T; 2usize]; 3usize],
-    ubar: [T; 6usize],
-    xbar: [[T; 3usize]; 16usize],
-    jac: [[T; 6usize]; 15usize],
-    obs: [[T; 3usize]; 15usize],
-    obs_jac: [[T; 2usize]; 15usize],
-    sens: [[T; 6usize]; 3usize],
-    hsum: [[T; 6usize]; 6usize],
-    gsum: [T; 6usize],
-    z: [T; 6usize],
-    y_bounds: [T; 6usize],
-    y_rows: [T; 0usize],
+    solver: ::mpc_runtime::__private::Solver<
+        T,
+        UnicycleLoopedKernels<T>,
+        ::mpc_runtime::qp::DenseQpSolver<T, 6usize, 0usize>,
+        2usize,
+        3usize,
+        6usize,
+        6usize,
+        0usize,
+    >,
 }
 ///The states of [`UnicycleLooped`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -3781,6 +3559,14 @@ impl<S: Copy> UnicycleLoopedState<S> {
         }
     }
 }
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize> for UnicycleLoopedState<S> {
+    fn to_array(&self) -> [S; 3usize] {
+        UnicycleLoopedState::to_array(self)
+    }
+    fn from_array(values: [S; 3usize]) -> Self {
+        UnicycleLoopedState::from_array(values)
+    }
+}
 ///The inputs of [`UnicycleLooped`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct UnicycleLoopedInput<S = f64> {
@@ -3801,6 +3587,14 @@ impl<S: Copy> UnicycleLoopedInput<S> {
             v: values[0usize],
             w: values[1usize],
         }
+    }
+}
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for UnicycleLoopedInput<S> {
+    fn to_array(&self) -> [S; 2usize] {
+        UnicycleLoopedInput::to_array(self)
+    }
+    fn from_array(values: [S; 2usize]) -> Self {
+        UnicycleLoopedInput::from_array(values)
     }
 }
 ///The run-time parameters of [`UnicycleLooped`], given at each solve.
@@ -4268,31 +4062,21 @@ impl<T> ::mpc_runtime::mpc::Model for UnicycleLooped<T> {
         panic!("{} has no penalty {j}", "UnicycleLooped")
     }
 }
-impl UnicycleLooped {
-    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-    pub fn new() -> Self {
-        Self::default()
-    }
-    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing), counted in the macro (a penalty over an array for
-    /// one entry).
-    pub const GENERATED_OPERATIONS: usize = 6254usize;
-    /// Arithmetic operations of one adjoint gradient with the objective (the
-    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
-    pub const GRADIENT_OPERATIONS: usize = 3183usize;
-    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
-    pub const OBJECTIVE_OPERATIONS: usize = 1176usize;
-    /// Whether the condensing code is unrolled over the stages (else a loop).
-    pub const UNROLLED: bool = false;
+///The kernels of [`UnicycleLooped`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct UnicycleLoopedKernels<T> {
+    xbar: [[T; 3usize]; 16usize],
+    jac: [[T; 6usize]; 15usize],
+    obs: [[T; 3usize]; 15usize],
+    obs_jac: [[T; 2usize]; 15usize],
+    sens: [[T; 6usize]; 3usize],
+    hsum: [[T; 6usize]; 6usize],
+    gsum: [T; 6usize],
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for UnicycleLooped<T> {
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+for UnicycleLoopedKernels<T> {
     fn default() -> Self {
-        let mut c = Self {
-            qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
-            solver: ::core::default::Default::default(),
-            moves: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize],
-            start: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize],
-            ubar: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
+        Self {
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
             jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
             obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
@@ -4300,60 +4084,22 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for UnicycleLooped<
             sens: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 3usize],
             hsum: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
             gsum: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
-            z: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
-            y_bounds: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
-            y_rows: [<T as ::mpc_runtime::Real>::ZERO; 0usize],
-        };
-        c.init();
-        c
+        }
     }
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
-    #[allow(clippy::all)]
-    fn init(&mut self) {}
-    /// Forgets the previous solution: the next solve starts cold, from zero moves.
-    pub fn reset(&mut self) {
-        self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize];
-        self.start = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize];
-        self.solver.reset();
-    }
-    ///The moves of the last successful solve.
-    pub fn moves(&self) -> [UnicycleLoopedInput<T>; 3usize] {
-        self.moves.map(UnicycleLoopedInput::from_array)
-    }
-    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
-    pub fn start_moves(&self) -> [UnicycleLoopedInput<T>; 3usize] {
-        self.start.map(UnicycleLoopedInput::from_array)
-    }
-    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
-    pub fn set_moves(&mut self, moves: &[UnicycleLoopedInput<T>; 3usize]) {
-        self.start = moves.map(|m| m.to_array());
-    }
-    /// The QP of the last linearisation (the tests compare it with the witness's); after
-    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
-    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize> {
-        &self.qp
-    }
-    /// The QP a solve would build at `moves`: the model linearised and condensed along
-    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
-    /// at the iterate before its answer when it stopped on the gradient alone).
-    /// Changes the linearisation, not the moves or the warm start.
-    pub fn qp_at(
-        &mut self,
-        state: &UnicycleLoopedState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &UnicycleLoopedReference<T>,
-        params: &UnicycleLoopedParams<T>,
-    ) -> Result<
-        &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
-        ::mpc_runtime::mpc::SolveError,
-    > {
-        Self::check(state, reference, params)?;
-        self.ubar.copy_from_slice(moves.as_flattened());
-        self.linearize_at(state, reference, params)?;
-        Ok(&self.qp)
-    }
-    /// `Err` for a non-finite argument.
+#[allow(clippy::all, unused_variables, unused_mut)]
+impl<
+    T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+> ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 6usize, 0usize>
+for UnicycleLoopedKernels<T> {
+    type State = UnicycleLoopedState<T>;
+    type Reference = UnicycleLoopedReference<T>;
+    type Params = UnicycleLoopedParams<T>;
+    type States = [[T; 3usize]; 15usize];
+    const LINEARIZATION_OPERATIONS: usize = UnicycleLooped::GENERATED_OPERATIONS;
+    const GRADIENT_OPERATIONS: usize = UnicycleLooped::GRADIENT_OPERATIONS;
+    const OBJECTIVE_OPERATIONS: usize = UnicycleLooped::OBJECTIVE_OPERATIONS;
+    fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>) {}
     fn check(
         state: &UnicycleLoopedState<T>,
         reference: &UnicycleLoopedReference<T>,
@@ -4377,14 +4123,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
         }
         Ok(())
     }
-    /// Simulates and linearises the model along the nominal moves `self.ubar`,
-    /// evaluates the penalties, condenses, and sets the QP's bounds; returns the
-    /// objective of the nominal moves, [`Self::objective`]'s sums in its order, from
-    /// the values the linearisation computes anyway (the SQP's line search needs no
-    /// other pass at a point it linearises).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    fn linearize_at(
+    fn linearize(
         &mut self,
+        moves: &[[T; 2usize]; 3usize],
         state: &UnicycleLoopedState<T>,
         reference: &UnicycleLoopedReference<T>,
         params: &UnicycleLoopedParams<T>,
@@ -4399,8 +4140,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
         let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..15usize {
-            let m = k.min(2usize);
-            let u: [T; 2usize] = ::core::array::from_fn(|i| self.ubar[m * 2usize + i]);
+            let u = moves[k.min(2usize)];
             let (next, jac) = UnicycleLooped::linearize(&self.xbar[k], &u, &p);
             finite_model = finite_model & finite(&jac);
             self.jac[k] = jac;
@@ -4413,14 +4153,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
             cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
             let e = obs[2usize] - reference.track[k][2usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(0.5) * e * e;
-            if k + 1 == 15usize {}
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             self.xbar[k + 1] = next;
         }
-        let moves: [[T; 2usize]; 3usize] = ::core::array::from_fn(|j| ::core::array::from_fn(|
-            i|
-        self.ubar[j * 2usize + i]));
         for j in 0..3usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
@@ -4440,13 +4176,23 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
         if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
+        Ok(cost)
+    }
+    fn condense(
+        &mut self,
+        qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &UnicycleLoopedReference<T>,
+    ) {
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
         {
-            let c0: T = self.ubar[0usize];
-            let c1: T = self.ubar[1usize];
-            let c2: T = self.ubar[2usize];
-            let c3: T = self.ubar[3usize];
-            let c4: T = self.ubar[4usize];
-            let c5: T = self.ubar[5usize];
+            let c0: T = moves[0usize][0usize];
+            let c1: T = moves[0usize][1usize];
+            let c2: T = moves[1usize][0usize];
+            let c3: T = moves[1usize][1usize];
+            let c4: T = moves[2usize][0usize];
+            let c5: T = moves[2usize][1usize];
             let c6: T = uref[0usize];
             let c7: T = uref[1usize];
             let c8: T = uprev[0usize];
@@ -5279,243 +5025,55 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
         }
         for a in 0..6usize {
             for b in 0..=a {
-                self.qp.h[a][b] = self.hsum[a][b];
-                self.qp.h[b][a] = self.hsum[a][b];
+                qp.h[a][b] = self.hsum[a][b];
+                qp.h[b][a] = self.hsum[a][b];
             }
         }
         for a in 0..6usize {
-            self.qp.g[a] = self.gsum[a];
+            qp.g[a] = self.gsum[a];
         }
-        for a in 0..6usize {
-            let mut s = <T as ::mpc_runtime::Real>::ZERO;
-            for b in 0..6usize {
-                s += self.qp.h[a][b] * self.ubar[b];
-            }
-            self.qp.g[a] -= s;
-        }
-        let mut lo = [-<T as ::mpc_runtime::Real>::INFINITY; 2usize];
-        let mut hi = [<T as ::mpc_runtime::Real>::INFINITY; 2usize];
-        lo[0usize] = ::mpc_runtime::Real::max(
-            lo[0usize],
+    }
+    fn bounds(
+        &self,
+        qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+        reference: &UnicycleLoopedReference<T>,
+        params: &UnicycleLoopedParams<T>,
+    ) {
+        let p = params.scalars();
+        let uprev = reference.previous_input.to_array();
+        let lo: [T; 2usize] = [
             <T as ::mpc_runtime::Scalar>::constant(0.0),
-        );
-        hi[0usize] = ::mpc_runtime::Real::min(
-            hi[0usize],
-            <T as ::mpc_runtime::Scalar>::constant(1.0),
-        );
-        lo[1usize] = ::mpc_runtime::Real::max(
-            lo[1usize],
             <T as ::mpc_runtime::Scalar>::constant(-1.5),
-        );
-        hi[1usize] = ::mpc_runtime::Real::min(
-            hi[1usize],
+        ];
+        let hi: [T; 2usize] = [
+            <T as ::mpc_runtime::Scalar>::constant(1.0),
             <T as ::mpc_runtime::Scalar>::constant(1.5),
-        );
+        ];
         for j in 0..3usize {
             for i in 0..2usize {
-                self.qp.lb[j * 2usize + i] = lo[i];
-                self.qp.ub[j * 2usize + i] = hi[i];
+                qp.lb[j * 2usize + i] = lo[i];
+                qp.ub[j * 2usize + i] = hi[i];
             }
         }
-        Ok(cost)
     }
-    /// The QP's point for the nominal moves: the moves and the smallest slacks that
-    /// hold the soft rows (the violations).
-    fn nominal_point(&self) -> [T; 6usize] {
-        let mut z = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
-        z[..6usize].copy_from_slice(&self.ubar);
-        z
-    }
-    /// The scaled KKT residual of the current linearisation's point (`nominal_point`)
-    /// with the multipliers `y_bounds`, `y_rows` (convention `Hz + g + y_b + A'y_r
-    /// = 0`): stationarity and complementarity over `max(1, |grad|)`, and the
-    /// violation of the increment rows. The QP models the objective exactly to first
-    /// order, so this is the problem's own KKT residual.
-    #[allow(clippy::all)]
-    fn kkt_residual(
-        &self,
-        z: &[T; 6usize],
-        y_bounds: &[T; 6usize],
-        y_rows: &[T; 0usize],
-    ) -> T {
-        let hz = self.qp.hessian_times(z);
-        let grad: [T; 6usize] = ::core::array::from_fn(|i| hz[i] + self.qp.g[i]);
-        self.kkt_residual_with(&grad, z, y_bounds, y_rows)
-    }
-    /// [`Self::kkt_residual`] with the objective's gradient `grad` at `z` given.
-    #[allow(clippy::all)]
-    fn kkt_residual_with(
-        &self,
-        grad: &[T; 6usize],
-        z: &[T; 6usize],
-        y_bounds: &[T; 6usize],
-        y_rows: &[T; 0usize],
-    ) -> T {
-        let mut grad_norm = <T as ::mpc_runtime::Real>::ONE;
-        let mut stat = <T as ::mpc_runtime::Real>::ZERO;
-        let mut compl = <T as ::mpc_runtime::Real>::ZERO;
-        let mut primal = <T as ::mpc_runtime::Real>::ZERO;
-        let mut residual: [T; 6usize] = ::core::array::from_fn(|i| {
-            grad[i] + y_bounds[i]
-        });
-        self.qp.add_rows_transpose_times(y_rows, &mut residual);
-        for i in 0..6usize {
-            let gi = grad[i];
-            grad_norm = ::mpc_runtime::Real::max(
-                grad_norm,
-                ::mpc_runtime::Real::abs(gi),
-            );
-            stat = ::mpc_runtime::Real::max(stat, ::mpc_runtime::Real::abs(residual[i]));
-            let (lb, ub, y) = (self.qp.lb[i], self.qp.ub[i], y_bounds[i]);
-            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(ub)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    y
-                        * ::mpc_runtime::Real::max(
-                            ub - z[i],
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lb)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    -y
-                        * ::mpc_runtime::Real::max(
-                            z[i] - lb,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            primal = ::mpc_runtime::Real::max(
-                primal,
-                ::mpc_runtime::Real::max(lb - z[i], z[i] - ub),
-            );
-        }
-        let values = self.qp.rows_times(z);
-        for r in 0..0usize {
-            let (lo, hi, y, v) = (self.qp.lba[r], self.qp.uba[r], y_rows[r], values[r]);
-            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(hi)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    y
-                        * ::mpc_runtime::Real::max(
-                            hi - v,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lo)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    -y
-                        * ::mpc_runtime::Real::max(
-                            v - lo,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-        }
-        for r in 0usize..0usize {
-            let (lo, hi, v) = (self.qp.lba[r], self.qp.uba[r], values[r]);
-            primal = ::mpc_runtime::Real::max(
-                primal,
-                ::mpc_runtime::Real::max(lo - v, v - hi),
-            );
-        }
-        ::mpc_runtime::Real::max(
-            ::mpc_runtime::Real::max(stat, compl) / grad_norm,
-            primal,
-        )
-    }
-    /// The objective of `moves` from `state`: the cost of the declared problem with
-    /// the model simulated, the soft bounds' slacks at their smallest (the
-    /// violations), and the penalties summed over their arrays' entries.
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    pub fn objective(
-        state: &UnicycleLoopedState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &UnicycleLoopedReference<T>,
-        params: &UnicycleLoopedParams<T>,
-    ) -> T {
-        Self::predict(state, moves, reference, params).0
-    }
-    /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
-    /// that `objective` alone stores none).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    #[inline(always)]
-    fn predict(
-        state: &UnicycleLoopedState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &UnicycleLoopedReference<T>,
-        params: &UnicycleLoopedParams<T>,
-    ) -> (T, [[T; 3usize]; 15usize]) {
+    fn increment_limits(params: &UnicycleLoopedParams<T>) -> [(T, T); 2usize] {
         let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut x = state.to_array();
-        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
-        for k in 0..15usize {
-            x = UnicycleLooped::step(&x, &moves[k.min(2usize)], &p);
-            states[k] = x;
-            let obs = UnicycleLooped::observed(&x, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
-            let e = obs[2usize] - reference.track[k][2usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(0.5) * e * e;
-            if k + 1 == 15usize {}
-        }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
-        }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
-        }
-        (cost, states)
+        let (lo, hi): ([T; 2usize], [T; 2usize]) = (
+            [
+                -<T as ::mpc_runtime::Real>::INFINITY,
+                -<T as ::mpc_runtime::Real>::INFINITY,
+            ],
+            [<T as ::mpc_runtime::Real>::INFINITY, <T as ::mpc_runtime::Real>::INFINITY],
+        );
+        ::core::array::from_fn(|i| (lo[i], hi[i]))
     }
-    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
-    /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack), by the adjoint: one pass simulating `moves` with
-    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
-    /// gradient back. Overwrites the controller's linearisation (not its moves).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    pub fn objective_gradient(
-        &mut self,
-        state: &UnicycleLoopedState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &UnicycleLoopedReference<T>,
-        params: &UnicycleLoopedParams<T>,
-    ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
-        Self::check(state, reference, params)?;
-        self.value_and_gradient(state, moves, reference, params).map(|(_, g)| g)
-    }
-    /// [`Self::objective`] and [`Self::objective_gradient`] in one pass (the
-    /// arguments checked by the caller).
-    #[allow(clippy::all, unused_variables, unused_mut)]
     fn value_and_gradient(
         &mut self,
-        state: &UnicycleLoopedState<T>,
         moves: &[[T; 2usize]; 3usize],
+        state: &UnicycleLoopedState<T>,
         reference: &UnicycleLoopedReference<T>,
         params: &UnicycleLoopedParams<T>,
-    ) -> Result<(T, [T; 6usize]), ::mpc_runtime::mpc::SolveError> {
+    ) -> Result<(T, [[T; 2usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
         let finite = |v: &[T]| {
             v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
         };
@@ -5539,7 +5097,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
             cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
             let e = obs[2usize] - reference.track[k][2usize];
             cost += <T as ::mpc_runtime::Scalar>::constant(0.5) * e * e;
-            if k + 1 == 15usize {}
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
             self.obs[k] = obs;
@@ -5563,7 +5120,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
             dy[2usize]
                 += <T as ::mpc_runtime::Scalar>::constant(1.0)
                     * (obs[2usize] - reference.track[k][2usize]);
-            if k + 1 == 15usize {}
             let c: [[T; 3usize]; 3usize] = [
                 [
                     <T as ::mpc_runtime::Scalar>::constant(1.0),
@@ -5670,179 +5226,189 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
-        Ok((cost, grad))
+        Ok((
+            cost,
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i])),
+        ))
+    }
+    #[inline(always)]
+    fn predict(
+        moves: &[[T; 2usize]; 3usize],
+        state: &UnicycleLoopedState<T>,
+        reference: &UnicycleLoopedReference<T>,
+        params: &UnicycleLoopedParams<T>,
+    ) -> (T, [[T; 3usize]; 15usize]) {
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut x = state.to_array();
+        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
+        for k in 0..15usize {
+            x = UnicycleLooped::step(&x, &moves[k.min(2usize)], &p);
+            states[k] = x;
+            let obs = UnicycleLooped::observed(&x, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            let e = obs[1usize] - reference.track[k][1usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            let e = obs[2usize] - reference.track[k][2usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(0.5) * e * e;
+        }
+        for j in 0..3usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+        }
+        for j in 0..3usize {
+            let e = moves[j][1usize] - uref[1usize];
+            let d = moves[j][1usize]
+                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+        }
+        (cost, states)
+    }
+    fn states(&self) -> [[T; 3usize]; 15usize] {
+        ::core::array::from_fn(|k| self.xbar[k + 1])
+    }
+}
+impl UnicycleLooped {
+    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+    /// derivatives, condensing), counted in the macro (a penalty over an array for
+    /// one entry).
+    pub const GENERATED_OPERATIONS: usize = 6254usize;
+    /// Arithmetic operations of one adjoint gradient with the objective (the
+    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+    pub const GRADIENT_OPERATIONS: usize = 3183usize;
+    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+    pub const OBJECTIVE_OPERATIONS: usize = 1176usize;
+    /// Whether the condensing code is unrolled over the stages (else a loop).
+    pub const UNROLLED: bool = false;
+}
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for UnicycleLooped<T> {
+    fn default() -> Self {
+        Self {
+            solver: ::mpc_runtime::__private::Solver::new(
+                UnicycleLoopedKernels::default(),
+            ),
+        }
+    }
+}
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
+    /// Forgets the previous solution: the next solve starts cold, from zero moves.
+    pub fn reset(&mut self) {
+        self.solver.reset();
+    }
+    /// The moves of the last successful solve.
+    pub fn moves(&self) -> [UnicycleLoopedInput<T>; 3usize] {
+        self.solver.moves().map(UnicycleLoopedInput::from_array)
+    }
+    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+    pub fn start_moves(&self) -> [UnicycleLoopedInput<T>; 3usize] {
+        self.solver.start_moves().map(UnicycleLoopedInput::from_array)
+    }
+    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+    pub fn set_moves(&mut self, moves: &[UnicycleLoopedInput<T>; 3usize]) {
+        self.solver.set_start(moves.map(|m| m.to_array()));
+    }
+    /// The QP of the last linearisation (the tests compare it with the witness's); after
+    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize> {
+        self.solver.qp()
+    }
+    /// The QP a solve would build at `moves`: the model linearised and condensed along
+    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+    /// at the iterate before its answer when it stopped on the gradient alone).
+    /// Changes the linearisation, not the moves or the warm start.
+    pub fn qp_at(
+        &mut self,
+        state: &UnicycleLoopedState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &UnicycleLoopedReference<T>,
+        params: &UnicycleLoopedParams<T>,
+    ) -> Result<
+        &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+        ::mpc_runtime::mpc::SolveError,
+    > {
+        self.solver.qp_at(moves, state, reference, params)
+    }
+    /// The objective of `moves` from `state`: the cost of the declared problem with
+    /// the model simulated, the soft bounds' slacks at their smallest (the
+    /// violations), and the penalties summed over their arrays' entries.
+    pub fn objective(
+        state: &UnicycleLoopedState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &UnicycleLoopedReference<T>,
+        params: &UnicycleLoopedParams<T>,
+    ) -> T {
+        <UnicycleLoopedKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            2usize,
+            3usize,
+            6usize,
+            0usize,
+        >>::predict(moves, state, reference, params)
+            .0
+    }
+    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+    /// where the objective is differentiable (a soft bound exactly at its limit takes
+    /// the side without its slack), by the adjoint: one pass simulating `moves` with
+    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+    /// gradient back. Overwrites the controller's linearisation (not its moves).
+    pub fn objective_gradient(
+        &mut self,
+        state: &UnicycleLoopedState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &UnicycleLoopedReference<T>,
+        params: &UnicycleLoopedParams<T>,
+    ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
+        <UnicycleLoopedKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            2usize,
+            3usize,
+            6usize,
+            0usize,
+        >>::check(state, reference, params)?;
+        let (_, grad) = <UnicycleLoopedKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            2usize,
+            3usize,
+            6usize,
+            0usize,
+        >>::value_and_gradient(
+            &mut self.solver.kernels,
+            moves,
+            state,
+            reference,
+            params,
+        )?;
+        Ok(::core::array::from_fn(|c| grad[c / 2usize][c % 2usize]))
     }
     ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    #[allow(clippy::all, unused_variables, unused_mut)]
     pub fn solve(
         &mut self,
         state: &UnicycleLoopedState<T>,
         reference: &UnicycleLoopedReference<T>,
         params: &UnicycleLoopedParams<T>,
     ) -> Result<UnicycleLoopedStep<T>, ::mpc_runtime::mpc::SolveError> {
-        use ::mpc_runtime::mpc::SolveError;
-        Self::check(state, reference, params)?;
-        let warm = self.solver.warm_start();
-        self.ubar.copy_from_slice(self.start.as_flattened());
-        let mut merit = self.linearize_at(state, reference, params)?;
-        let mut operations = UnicycleLooped::GENERATED_OPERATIONS;
-        let to_moves = |u: &[T; 6usize]| -> [[T; 2usize]; 3usize] {
-            ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * 2usize + i]))
-        };
-        let mut iterations = 0;
-        let mut qp_iterations = 0;
-        let mut qp_operations = 0;
-        let mut step_length = <T as ::mpc_runtime::Real>::ONE;
-        let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
-        let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
-        let mut converged = false;
-        loop {
-            if false && iterations > 0 {
-                let z0 = self.nominal_point();
-                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                if kkt <= <T as ::mpc_runtime::Scalar>::constant(0.0) {
-                    converged = true;
-                    break;
-                }
-            }
-            if iterations == 1usize {
-                break;
-            }
-            let solution = *self
-                .solver
-                .solve(&self.qp, ::mpc_runtime::qp::Start::Previous);
-            qp_operations += self.solver.operations();
-            qp_iterations += solution.iterations;
-            if let Some(e) = SolveError::from_qp(solution.status) {
-                if iterations == 0 {
-                    return Err(e);
-                }
-                break;
-            }
-            let qp_converged = solution.status == ::mpc_runtime::qp::QpStatus::Solved;
-            max_row_violation = solution.max_row_violation;
-            self.z = solution.z;
-            self.y_bounds = solution.y_bounds;
-            self.y_rows = solution.y_rows;
-            let qp_objective = solution.objective;
-            iterations += 1;
-            if !false {
-                let z0 = self.nominal_point();
-                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                for c in 0..6usize {
-                    self.ubar[c] = self.z[c];
-                }
-                converged = qp_converged;
-                break;
-            }
-            let z0 = self.nominal_point();
-            let predicted = self.qp.objective(&z0) - qp_objective;
-            let small = T::from_f64(1e-12)
-                * (<T as ::mpc_runtime::Real>::ONE + ::mpc_runtime::Real::abs(merit));
-            let start = self.ubar;
-            let enough = |trial_merit: T, alpha: T| {
-                trial_merit <= merit - T::from_f64(1e-4) * alpha * predicted
-                    || predicted <= small
-            };
-            let mut alpha = <T as ::mpc_runtime::Real>::ONE;
-            let mut trial: [T; 6usize] = ::core::array::from_fn(|c| self.z[c]);
-            self.ubar = trial;
-            let full = self.linearize_at(state, reference, params);
-            operations += UnicycleLooped::GENERATED_OPERATIONS;
-            let mut trial_merit = full.unwrap_or(<T as ::mpc_runtime::Real>::INFINITY);
-            let mut linearised = full.is_ok();
-            if !enough(trial_merit, alpha) {
-                linearised = false;
-                for _ in 1..30 {
-                    alpha = alpha * T::from_f64(0.5);
-                    for c in 0..6usize {
-                        trial[c] = start[c] + alpha * (self.z[c] - start[c]);
-                    }
-                    trial_merit = Self::objective(
-                        state,
-                        &to_moves(&trial),
-                        reference,
-                        params,
-                    );
-                    operations += UnicycleLooped::OBJECTIVE_OPERATIONS;
-                    if enough(trial_merit, alpha) {
-                        break;
-                    }
-                }
-            }
-            step_length = alpha;
-            self.ubar = trial;
-            merit = trial_merit;
-            if !linearised {
-                operations += UnicycleLooped::GENERATED_OPERATIONS;
-                if self.linearize_at(state, reference, params).is_err() {
-                    self.solver.restore_warm_start(&warm);
-                    return Err(SolveError::ModelNonFinite);
-                }
-            }
-        }
-        let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
-        {
-            let p = params.scalars();
-            for j in 0..3usize {
-                for i in 0..2usize {
-                    let v = j * 2usize + i;
-                    let (mut lo, mut hi) = (self.qp.lb[v], self.qp.ub[v]);
-                    self.moves[j][i] = ::mpc_runtime::Real::min(
-                        ::mpc_runtime::Real::max(self.ubar[v], lo),
-                        hi,
-                    );
-                    bound_projection = ::mpc_runtime::Real::max(
-                        bound_projection,
-                        ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
-                    );
-                }
-            }
-        }
-        let projected = bound_projection != <T as ::mpc_runtime::Real>::ZERO || !false;
-        let mut states: [UnicycleLoopedState<T>; 15usize] = ::core::array::from_fn(|k| UnicycleLoopedState::from_array(
-            self.xbar[k + 1],
-        ));
-        let mut objective = merit;
-        if projected {
-            operations += UnicycleLooped::OBJECTIVE_OPERATIONS;
-            let (value, predicted) = Self::predict(
-                state,
-                &self.moves,
-                reference,
-                params,
-            );
-            objective = value;
-            states = predicted.map(UnicycleLoopedState::from_array);
-        }
-        let slacks: [T; 0usize] = if false {
-            let z0 = self.nominal_point();
-            ::core::array::from_fn(|s| z0[6usize + s])
-        } else {
-            ::core::array::from_fn(|s| self.z[6usize + s])
-        };
-        self.start = self.moves;
-        ::mpc_runtime::mpc::WarmStart::Shift.apply(&mut self.start);
-        let status = if converged {
-            ::mpc_runtime::mpc::Status::Converged
-        } else {
-            ::mpc_runtime::mpc::Status::MaxIterations
-        };
-        Ok(UnicycleLoopedStep {
-            input: UnicycleLoopedInput::from_array(self.moves[0]),
-            moves: self.moves.map(UnicycleLoopedInput::from_array),
-            states,
-            slacks,
-            objective,
-            iterations,
-            qp_iterations,
-            kkt_residual: kkt,
-            step_length,
-            status,
-            max_row_violation,
-            bound_projection,
-            operations: operations + qp_operations,
-        })
+        self.solver
+            .solve_once(::mpc_runtime::mpc::WarmStart::Shift, state, reference, params)
+            .map(::mpc_runtime::__private::step)
     }
 }
 #[allow(clippy::identity_op)]
@@ -5909,9 +5475,12 @@ for UnicycleLooped<T> {
         if moves.len() != 6usize {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
-        self.start = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
-            moves[j * 2usize + i]
-        }));
+        self.solver
+            .set_start(
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    moves[j * 2usize + i]
+                })),
+            );
         Ok(())
     }
     fn reset(&mut self) {

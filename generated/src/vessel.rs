@@ -8,22 +8,16 @@
 ///The controller's workspace: its QP (56 variables, 50 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`Vessel::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct Vessel<T = f64> {
-    qp: ::mpc_runtime::qp::QpProblem<T, 56usize, 50usize>,
-    solver: ::mpc_runtime::qp::SoftQpSolver<T, 56usize, 6usize, 50usize>,
-    moves: [[T; 2usize]; 3usize],
-    start: [[T; 2usize]; 3usize],
-    ubar: [T; 6usize],
-    xbar: [[T; 6usize]; 26usize],
-    jac: [[T; 32usize]; 25usize],
-    obs: [[T; 3usize]; 25usize],
-    obs_jac: [[T; 0usize]; 25usize],
-    offset: [T; 50usize],
-    sens: [[T; 6usize]; 6usize],
-    hsum: [[T; 6usize]; 6usize],
-    gsum: [T; 6usize],
-    z: [T; 56usize],
-    y_bounds: [T; 56usize],
-    y_rows: [T; 50usize],
+    solver: ::mpc_runtime::__private::Solver<
+        T,
+        VesselKernels<T>,
+        ::mpc_runtime::qp::SoftQpSolver<T, 56usize, 6usize, 50usize>,
+        2usize,
+        3usize,
+        6usize,
+        56usize,
+        50usize,
+    >,
 }
 ///The states of [`Vessel`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -59,6 +53,14 @@ impl<S: Copy> VesselState<S> {
         }
     }
 }
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 6usize> for VesselState<S> {
+    fn to_array(&self) -> [S; 6usize] {
+        VesselState::to_array(self)
+    }
+    fn from_array(values: [S; 6usize]) -> Self {
+        VesselState::from_array(values)
+    }
+}
 ///The inputs of [`Vessel`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct VesselInput<S = f64> {
@@ -79,6 +81,14 @@ impl<S: Copy> VesselInput<S> {
             tau_u: values[0usize],
             tau_r: values[1usize],
         }
+    }
+}
+impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for VesselInput<S> {
+    fn to_array(&self) -> [S; 2usize] {
+        VesselInput::to_array(self)
+    }
+    fn from_array(values: [S; 2usize]) -> Self {
+        VesselInput::from_array(values)
     }
 }
 ///The run-time parameters of [`Vessel`], given at each solve.
@@ -2979,31 +2989,21 @@ impl<T> ::mpc_runtime::mpc::Model for Vessel<T> {
         panic!("{} has no penalty {j}", "Vessel")
     }
 }
-impl Vessel {
-    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-    pub fn new() -> Self {
-        Self::default()
-    }
-    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing), counted in the macro (a penalty over an array for
-    /// one entry).
-    pub const GENERATED_OPERATIONS: usize = 63036usize;
-    /// Arithmetic operations of one adjoint gradient with the objective (the
-    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
-    pub const GRADIENT_OPERATIONS: usize = 55748usize;
-    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
-    pub const OBJECTIVE_OPERATIONS: usize = 8661usize;
-    /// Whether the condensing code is unrolled over the stages (else a loop).
-    pub const UNROLLED: bool = false;
+///The kernels of [`Vessel`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct VesselKernels<T> {
+    xbar: [[T; 6usize]; 26usize],
+    jac: [[T; 32usize]; 25usize],
+    obs: [[T; 3usize]; 25usize],
+    obs_jac: [[T; 0usize]; 25usize],
+    offset: [T; 50usize],
+    sens: [[T; 6usize]; 6usize],
+    hsum: [[T; 6usize]; 6usize],
+    gsum: [T; 6usize],
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for Vessel<T> {
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for VesselKernels<T> {
     fn default() -> Self {
-        let mut c = Self {
-            qp: ::mpc_runtime::qp::QpProblem::unconstrained(),
-            solver: ::core::default::Default::default(),
-            moves: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize],
-            start: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize],
-            ubar: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
+        Self {
             xbar: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 26usize],
             jac: [[<T as ::mpc_runtime::Real>::ZERO; 32usize]; 25usize],
             obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 25usize],
@@ -3012,75 +3012,37 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for Vessel<T> {
             sens: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
             hsum: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
             gsum: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
-            z: [<T as ::mpc_runtime::Real>::ZERO; 56usize],
-            y_bounds: [<T as ::mpc_runtime::Real>::ZERO; 56usize],
-            y_rows: [<T as ::mpc_runtime::Real>::ZERO; 50usize],
-        };
-        c.init();
-        c
+        }
     }
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
-    #[allow(clippy::all)]
-    fn init(&mut self) {
+#[allow(clippy::all, unused_variables, unused_mut)]
+impl<
+    T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+> ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 56usize, 50usize>
+for VesselKernels<T> {
+    type State = VesselState<T>;
+    type Reference = VesselReference<T>;
+    type Params = VesselParams<T>;
+    type States = [[T; 6usize]; 25usize];
+    const LINEARIZATION_OPERATIONS: usize = Vessel::GENERATED_OPERATIONS;
+    const GRADIENT_OPERATIONS: usize = Vessel::GRADIENT_OPERATIONS;
+    const OBJECTIVE_OPERATIONS: usize = Vessel::OBJECTIVE_OPERATIONS;
+    fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 56usize, 50usize>) {
         for k in 0..25usize {
             let (v, r) = (6usize + 0usize + k, 0usize + k);
-            self.qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(2.0);
-            self.qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(100.0);
-            self.qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            self.qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
+            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(2.0);
+            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(100.0);
+            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
         }
         for k in 0..25usize {
             let (v, r) = (6usize + 25usize + k, 25usize + k);
-            self.qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(2.0);
-            self.qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(100.0);
-            self.qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            self.qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(-1.0);
+            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(2.0);
+            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(100.0);
+            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(-1.0);
         }
     }
-    /// Forgets the previous solution: the next solve starts cold, from zero moves.
-    pub fn reset(&mut self) {
-        self.moves = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize];
-        self.start = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 3usize];
-        self.solver.reset();
-    }
-    ///The moves of the last successful solve.
-    pub fn moves(&self) -> [VesselInput<T>; 3usize] {
-        self.moves.map(VesselInput::from_array)
-    }
-    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
-    pub fn start_moves(&self) -> [VesselInput<T>; 3usize] {
-        self.start.map(VesselInput::from_array)
-    }
-    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
-    pub fn set_moves(&mut self, moves: &[VesselInput<T>; 3usize]) {
-        self.start = moves.map(|m| m.to_array());
-    }
-    /// The QP of the last linearisation (the tests compare it with the witness's); after
-    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
-    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 56usize, 50usize> {
-        &self.qp
-    }
-    /// The QP a solve would build at `moves`: the model linearised and condensed along
-    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
-    /// at the iterate before its answer when it stopped on the gradient alone).
-    /// Changes the linearisation, not the moves or the warm start.
-    pub fn qp_at(
-        &mut self,
-        state: &VesselState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &VesselReference<T>,
-        params: &VesselParams<T>,
-    ) -> Result<
-        &::mpc_runtime::qp::QpProblem<T, 56usize, 50usize>,
-        ::mpc_runtime::mpc::SolveError,
-    > {
-        Self::check(state, reference, params)?;
-        self.ubar.copy_from_slice(moves.as_flattened());
-        self.linearize_at(state, reference, params)?;
-        Ok(&self.qp)
-    }
-    /// `Err` for a non-finite argument.
     fn check(
         state: &VesselState<T>,
         reference: &VesselReference<T>,
@@ -3104,14 +3066,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
         }
         Ok(())
     }
-    /// Simulates and linearises the model along the nominal moves `self.ubar`,
-    /// evaluates the penalties, condenses, and sets the QP's bounds; returns the
-    /// objective of the nominal moves, [`Self::objective`]'s sums in its order, from
-    /// the values the linearisation computes anyway (the SQP's line search needs no
-    /// other pass at a point it linearises).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    fn linearize_at(
+    fn linearize(
         &mut self,
+        moves: &[[T; 2usize]; 3usize],
         state: &VesselState<T>,
         reference: &VesselReference<T>,
         params: &VesselParams<T>,
@@ -3126,8 +3083,7 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
         let mut finite_model = true;
         self.xbar[0] = state.to_array();
         for k in 0..25usize {
-            let m = k.min(2usize);
-            let u: [T; 2usize] = ::core::array::from_fn(|i| self.ubar[m * 2usize + i]);
+            let u = moves[k.min(2usize)];
             let (next, jac) = Vessel::linearize(&self.xbar[k], &u, &p);
             finite_model = finite_model & finite(&jac);
             self.jac[k] = jac;
@@ -3150,14 +3106,10 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
                     += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
                         + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
             }
-            if k + 1 == 25usize {}
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             self.xbar[k + 1] = next;
         }
-        let moves: [[T; 2usize]; 3usize] = ::core::array::from_fn(|j| ::core::array::from_fn(|
-            i|
-        self.ubar[j * 2usize + i]));
         for j in 0..3usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
@@ -3177,13 +3129,23 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
         if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
+        Ok(cost)
+    }
+    fn condense(
+        &mut self,
+        qp: &mut ::mpc_runtime::qp::QpProblem<T, 56usize, 50usize>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &VesselReference<T>,
+    ) {
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
         {
-            let c0: T = self.ubar[0usize];
-            let c1: T = self.ubar[1usize];
-            let c2: T = self.ubar[2usize];
-            let c3: T = self.ubar[3usize];
-            let c4: T = self.ubar[4usize];
-            let c5: T = self.ubar[5usize];
+            let c0: T = moves[0usize][0usize];
+            let c1: T = moves[0usize][1usize];
+            let c2: T = moves[1usize][0usize];
+            let c3: T = moves[1usize][1usize];
+            let c4: T = moves[2usize][0usize];
+            let c5: T = moves[2usize][1usize];
             let c6: T = uref[0usize];
             let c7: T = uref[1usize];
             let c13: T = c6 * <T as ::mpc_runtime::Scalar>::constant(-0.002);
@@ -3231,12 +3193,12 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
         self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize];
         for k in 0..24usize {
             {
-                let c0: T = self.ubar[0usize];
-                let c1: T = self.ubar[1usize];
-                let c2: T = self.ubar[2usize];
-                let c3: T = self.ubar[3usize];
-                let c4: T = self.ubar[4usize];
-                let c5: T = self.ubar[5usize];
+                let c0: T = moves[0usize][0usize];
+                let c1: T = moves[0usize][1usize];
+                let c2: T = moves[1usize][0usize];
+                let c3: T = moves[1usize][1usize];
+                let c4: T = moves[2usize][0usize];
+                let c5: T = moves[2usize][1usize];
                 let c7: T = self.sens[0usize][0usize];
                 let c8: T = self.sens[0usize][1usize];
                 let c9: T = self.sens[0usize][2usize];
@@ -3843,19 +3805,19 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
                 self.gsum[3usize] = c527;
                 self.gsum[4usize] = c538;
                 self.gsum[5usize] = c551;
-                self.qp.a[0usize + k][0usize] = c369;
-                self.qp.a[0usize + k][1usize] = c376;
-                self.qp.a[0usize + k][2usize] = c383;
-                self.qp.a[0usize + k][3usize] = c390;
-                self.qp.a[0usize + k][4usize] = c397;
-                self.qp.a[0usize + k][5usize] = c404;
+                qp.a[0usize + k][0usize] = c369;
+                qp.a[0usize + k][1usize] = c376;
+                qp.a[0usize + k][2usize] = c383;
+                qp.a[0usize + k][3usize] = c390;
+                qp.a[0usize + k][4usize] = c397;
+                qp.a[0usize + k][5usize] = c404;
                 self.offset[0usize + k] = c440;
-                self.qp.a[25usize + k][0usize] = c369;
-                self.qp.a[25usize + k][1usize] = c376;
-                self.qp.a[25usize + k][2usize] = c383;
-                self.qp.a[25usize + k][3usize] = c390;
-                self.qp.a[25usize + k][4usize] = c397;
-                self.qp.a[25usize + k][5usize] = c404;
+                qp.a[25usize + k][0usize] = c369;
+                qp.a[25usize + k][1usize] = c376;
+                qp.a[25usize + k][2usize] = c383;
+                qp.a[25usize + k][3usize] = c390;
+                qp.a[25usize + k][4usize] = c397;
+                qp.a[25usize + k][5usize] = c404;
                 self.offset[25usize + k] = c440;
             }
         }
@@ -3863,12 +3825,12 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
             let k: usize = 24usize;
             {
                 {
-                    let c0: T = self.ubar[0usize];
-                    let c1: T = self.ubar[1usize];
-                    let c2: T = self.ubar[2usize];
-                    let c3: T = self.ubar[3usize];
-                    let c4: T = self.ubar[4usize];
-                    let c5: T = self.ubar[5usize];
+                    let c0: T = moves[0usize][0usize];
+                    let c1: T = moves[0usize][1usize];
+                    let c2: T = moves[1usize][0usize];
+                    let c3: T = moves[1usize][1usize];
+                    let c4: T = moves[2usize][0usize];
+                    let c5: T = moves[2usize][1usize];
                     let c7: T = self.sens[0usize][0usize];
                     let c8: T = self.sens[0usize][1usize];
                     let c9: T = self.sens[0usize][2usize];
@@ -4475,297 +4437,82 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
                     self.gsum[3usize] = c527;
                     self.gsum[4usize] = c538;
                     self.gsum[5usize] = c551;
-                    self.qp.a[0usize + k][0usize] = c369;
-                    self.qp.a[0usize + k][1usize] = c376;
-                    self.qp.a[0usize + k][2usize] = c383;
-                    self.qp.a[0usize + k][3usize] = c390;
-                    self.qp.a[0usize + k][4usize] = c397;
-                    self.qp.a[0usize + k][5usize] = c404;
+                    qp.a[0usize + k][0usize] = c369;
+                    qp.a[0usize + k][1usize] = c376;
+                    qp.a[0usize + k][2usize] = c383;
+                    qp.a[0usize + k][3usize] = c390;
+                    qp.a[0usize + k][4usize] = c397;
+                    qp.a[0usize + k][5usize] = c404;
                     self.offset[0usize + k] = c440;
-                    self.qp.a[25usize + k][0usize] = c369;
-                    self.qp.a[25usize + k][1usize] = c376;
-                    self.qp.a[25usize + k][2usize] = c383;
-                    self.qp.a[25usize + k][3usize] = c390;
-                    self.qp.a[25usize + k][4usize] = c397;
-                    self.qp.a[25usize + k][5usize] = c404;
+                    qp.a[25usize + k][0usize] = c369;
+                    qp.a[25usize + k][1usize] = c376;
+                    qp.a[25usize + k][2usize] = c383;
+                    qp.a[25usize + k][3usize] = c390;
+                    qp.a[25usize + k][4usize] = c397;
+                    qp.a[25usize + k][5usize] = c404;
                     self.offset[25usize + k] = c440;
                 }
             }
         }
         for a in 0..6usize {
             for b in 0..=a {
-                self.qp.h[a][b] = self.hsum[a][b];
-                self.qp.h[b][a] = self.hsum[a][b];
+                qp.h[a][b] = self.hsum[a][b];
+                qp.h[b][a] = self.hsum[a][b];
             }
         }
         for a in 0..6usize {
-            self.qp.g[a] = self.gsum[a];
+            qp.g[a] = self.gsum[a];
         }
-        for a in 0..6usize {
-            let mut s = <T as ::mpc_runtime::Real>::ZERO;
-            for b in 0..6usize {
-                s += self.qp.h[a][b] * self.ubar[b];
-            }
-            self.qp.g[a] -= s;
-        }
-        let mut lo = [-<T as ::mpc_runtime::Real>::INFINITY; 2usize];
-        let mut hi = [<T as ::mpc_runtime::Real>::INFINITY; 2usize];
-        lo[0usize] = ::mpc_runtime::Real::max(
-            lo[0usize],
+    }
+    fn bounds(
+        &self,
+        qp: &mut ::mpc_runtime::qp::QpProblem<T, 56usize, 50usize>,
+        reference: &VesselReference<T>,
+        params: &VesselParams<T>,
+    ) {
+        let p = params.scalars();
+        let uprev = reference.previous_input.to_array();
+        let lo: [T; 2usize] = [
             <T as ::mpc_runtime::Scalar>::constant(-2.0),
-        );
-        hi[0usize] = ::mpc_runtime::Real::min(
-            hi[0usize],
-            <T as ::mpc_runtime::Scalar>::constant(4.0),
-        );
-        lo[1usize] = ::mpc_runtime::Real::max(
-            lo[1usize],
             <T as ::mpc_runtime::Scalar>::constant(-0.5),
-        );
-        hi[1usize] = ::mpc_runtime::Real::min(
-            hi[1usize],
+        ];
+        let hi: [T; 2usize] = [
+            <T as ::mpc_runtime::Scalar>::constant(4.0),
             <T as ::mpc_runtime::Scalar>::constant(0.5),
-        );
+        ];
         for j in 0..3usize {
             for i in 0..2usize {
-                self.qp.lb[j * 2usize + i] = lo[i];
-                self.qp.ub[j * 2usize + i] = hi[i];
+                qp.lb[j * 2usize + i] = lo[i];
+                qp.ub[j * 2usize + i] = hi[i];
             }
         }
         for k in 0..25usize {
             let r = 0usize + k;
-            self.qp.lba[r] = <T as ::mpc_runtime::Scalar>::constant(-0.3)
-                - self.offset[r];
+            qp.lba[r] = <T as ::mpc_runtime::Scalar>::constant(-0.3) - self.offset[r];
         }
         for k in 0..25usize {
             let r = 25usize + k;
-            self.qp.uba[r] = <T as ::mpc_runtime::Scalar>::constant(0.3)
-                - self.offset[r];
+            qp.uba[r] = <T as ::mpc_runtime::Scalar>::constant(0.3) - self.offset[r];
         }
-        Ok(cost)
     }
-    /// The QP's point for the nominal moves: the moves and the smallest slacks that
-    /// hold the soft rows (the violations).
-    fn nominal_point(&self) -> [T; 56usize] {
-        let mut z = [<T as ::mpc_runtime::Real>::ZERO; 56usize];
-        z[..6usize].copy_from_slice(&self.ubar);
-        for r in 0..50usize {
-            let mut v = <T as ::mpc_runtime::Real>::ZERO;
-            for c in 0..6usize {
-                v += self.qp.a[r][c] * self.ubar[c];
-            }
-            let s = if ::mpc_runtime::Real::is_finite(self.qp.uba[r]) {
-                v - self.qp.uba[r]
-            } else {
-                self.qp.lba[r] - v
-            };
-            z[6usize + r] = ::mpc_runtime::Real::max(
-                s,
-                <T as ::mpc_runtime::Real>::ZERO,
-            );
-        }
-        z
-    }
-    /// The scaled KKT residual of the current linearisation's point (`nominal_point`)
-    /// with the multipliers `y_bounds`, `y_rows` (convention `Hz + g + y_b + A'y_r
-    /// = 0`): stationarity and complementarity over `max(1, |grad|)`, and the
-    /// violation of the increment rows. The QP models the objective exactly to first
-    /// order, so this is the problem's own KKT residual.
-    #[allow(clippy::all)]
-    fn kkt_residual(
-        &self,
-        z: &[T; 56usize],
-        y_bounds: &[T; 56usize],
-        y_rows: &[T; 50usize],
-    ) -> T {
-        let hz = self.qp.hessian_times(z);
-        let grad: [T; 56usize] = ::core::array::from_fn(|i| hz[i] + self.qp.g[i]);
-        self.kkt_residual_with(&grad, z, y_bounds, y_rows)
-    }
-    /// [`Self::kkt_residual`] with the objective's gradient `grad` at `z` given.
-    #[allow(clippy::all)]
-    fn kkt_residual_with(
-        &self,
-        grad: &[T; 56usize],
-        z: &[T; 56usize],
-        y_bounds: &[T; 56usize],
-        y_rows: &[T; 50usize],
-    ) -> T {
-        let mut grad_norm = <T as ::mpc_runtime::Real>::ONE;
-        let mut stat = <T as ::mpc_runtime::Real>::ZERO;
-        let mut compl = <T as ::mpc_runtime::Real>::ZERO;
-        let mut primal = <T as ::mpc_runtime::Real>::ZERO;
-        let mut residual: [T; 56usize] = ::core::array::from_fn(|i| {
-            grad[i] + y_bounds[i]
-        });
-        self.qp.add_rows_transpose_times(y_rows, &mut residual);
-        for i in 0..56usize {
-            let gi = grad[i];
-            grad_norm = ::mpc_runtime::Real::max(
-                grad_norm,
-                ::mpc_runtime::Real::abs(gi),
-            );
-            stat = ::mpc_runtime::Real::max(stat, ::mpc_runtime::Real::abs(residual[i]));
-            let (lb, ub, y) = (self.qp.lb[i], self.qp.ub[i], y_bounds[i]);
-            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(ub)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    y
-                        * ::mpc_runtime::Real::max(
-                            ub - z[i],
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lb)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    -y
-                        * ::mpc_runtime::Real::max(
-                            z[i] - lb,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            primal = ::mpc_runtime::Real::max(
-                primal,
-                ::mpc_runtime::Real::max(lb - z[i], z[i] - ub),
-            );
-        }
-        let values = self.qp.rows_times(z);
-        for r in 0..50usize {
-            let (lo, hi, y, v) = (self.qp.lba[r], self.qp.uba[r], y_rows[r], values[r]);
-            if y > <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(hi)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    y
-                        * ::mpc_runtime::Real::max(
-                            hi - v,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-            if y < <T as ::mpc_runtime::Real>::ZERO && ::mpc_runtime::Real::is_finite(lo)
-            {
-                compl = ::mpc_runtime::Real::max(
-                    compl,
-                    -y
-                        * ::mpc_runtime::Real::max(
-                            v - lo,
-                            <T as ::mpc_runtime::Real>::ZERO,
-                        ),
-                );
-            }
-        }
-        for r in 50usize..50usize {
-            let (lo, hi, v) = (self.qp.lba[r], self.qp.uba[r], values[r]);
-            primal = ::mpc_runtime::Real::max(
-                primal,
-                ::mpc_runtime::Real::max(lo - v, v - hi),
-            );
-        }
-        ::mpc_runtime::Real::max(
-            ::mpc_runtime::Real::max(stat, compl) / grad_norm,
-            primal,
-        )
-    }
-    /// The objective of `moves` from `state`: the cost of the declared problem with
-    /// the model simulated, the soft bounds' slacks at their smallest (the
-    /// violations), and the penalties summed over their arrays' entries.
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    pub fn objective(
-        state: &VesselState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &VesselReference<T>,
-        params: &VesselParams<T>,
-    ) -> T {
-        Self::predict(state, moves, reference, params).0
-    }
-    /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
-    /// that `objective` alone stores none).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    #[inline(always)]
-    fn predict(
-        state: &VesselState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &VesselReference<T>,
-        params: &VesselParams<T>,
-    ) -> (T, [[T; 6usize]; 25usize]) {
+    fn increment_limits(params: &VesselParams<T>) -> [(T, T); 2usize] {
         let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut x = state.to_array();
-        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 25usize];
-        for k in 0..25usize {
-            x = Vessel::step(&x, &moves[k.min(2usize)], &p);
-            states[k] = x;
-            let obs = Vessel::observed(&x, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
-            let v = <T as ::mpc_runtime::Scalar>::constant(-0.3) - obs[2usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
-            }
-            let v = obs[2usize] - <T as ::mpc_runtime::Scalar>::constant(0.3);
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
-            }
-            if k + 1 == 25usize {}
-        }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.001) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
-        }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
-        }
-        (cost, states)
+        let (lo, hi): ([T; 2usize], [T; 2usize]) = (
+            [
+                -<T as ::mpc_runtime::Real>::INFINITY,
+                -<T as ::mpc_runtime::Real>::INFINITY,
+            ],
+            [<T as ::mpc_runtime::Real>::INFINITY, <T as ::mpc_runtime::Real>::INFINITY],
+        );
+        ::core::array::from_fn(|i| (lo[i], hi[i]))
     }
-    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
-    /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack), by the adjoint: one pass simulating `moves` with
-    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
-    /// gradient back. Overwrites the controller's linearisation (not its moves).
-    #[allow(clippy::all, unused_variables, unused_mut)]
-    pub fn objective_gradient(
-        &mut self,
-        state: &VesselState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &VesselReference<T>,
-        params: &VesselParams<T>,
-    ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
-        Self::check(state, reference, params)?;
-        self.value_and_gradient(state, moves, reference, params).map(|(_, g)| g)
-    }
-    /// [`Self::objective`] and [`Self::objective_gradient`] in one pass (the
-    /// arguments checked by the caller).
-    #[allow(clippy::all, unused_variables, unused_mut)]
     fn value_and_gradient(
         &mut self,
-        state: &VesselState<T>,
         moves: &[[T; 2usize]; 3usize],
+        state: &VesselState<T>,
         reference: &VesselReference<T>,
         params: &VesselParams<T>,
-    ) -> Result<(T, [T; 6usize]), ::mpc_runtime::mpc::SolveError> {
+    ) -> Result<(T, [[T; 2usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
         let finite = |v: &[T]| {
             v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
         };
@@ -4799,7 +4546,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
                     += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
                         + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
             }
-            if k + 1 == 25usize {}
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
             self.obs[k] = obs;
@@ -4834,7 +4580,6 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
                         * (<T as ::mpc_runtime::Scalar>::constant(100.0)
                             + <T as ::mpc_runtime::Scalar>::constant(2.0) * v);
             }
-            if k + 1 == 25usize {}
             let c: [[T; 6usize]; 3usize] = [
                 [
                     <T as ::mpc_runtime::Scalar>::constant(1.0),
@@ -4983,179 +4728,197 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
         }
-        Ok((cost, grad))
+        Ok((
+            cost,
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i])),
+        ))
+    }
+    #[inline(always)]
+    fn predict(
+        moves: &[[T; 2usize]; 3usize],
+        state: &VesselState<T>,
+        reference: &VesselReference<T>,
+        params: &VesselParams<T>,
+    ) -> (T, [[T; 6usize]; 25usize]) {
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+        let mut x = state.to_array();
+        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 25usize];
+        for k in 0..25usize {
+            x = Vessel::step(&x, &moves[k.min(2usize)], &p);
+            states[k] = x;
+            let obs = Vessel::observed(&x, &p);
+            let e = obs[0usize] - reference.track[k][0usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            let e = obs[1usize] - reference.track[k][1usize];
+            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            let v = <T as ::mpc_runtime::Scalar>::constant(-0.3) - obs[2usize];
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+            }
+            let v = obs[2usize] - <T as ::mpc_runtime::Scalar>::constant(0.3);
+            if v > <T as ::mpc_runtime::Real>::ZERO {
+                cost
+                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
+                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+            }
+        }
+        for j in 0..3usize {
+            let e = moves[j][0usize] - uref[0usize];
+            let d = moves[j][0usize]
+                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.001) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+        }
+        for j in 0..3usize {
+            let e = moves[j][1usize] - uref[1usize];
+            let d = moves[j][1usize]
+                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+            cost
+                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
+                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+        }
+        (cost, states)
+    }
+    fn states(&self) -> [[T; 6usize]; 25usize] {
+        ::core::array::from_fn(|k| self.xbar[k + 1])
+    }
+}
+impl Vessel {
+    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+    /// derivatives, condensing), counted in the macro (a penalty over an array for
+    /// one entry).
+    pub const GENERATED_OPERATIONS: usize = 63036usize;
+    /// Arithmetic operations of one adjoint gradient with the objective (the
+    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+    pub const GRADIENT_OPERATIONS: usize = 55748usize;
+    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+    pub const OBJECTIVE_OPERATIONS: usize = 8661usize;
+    /// Whether the condensing code is unrolled over the stages (else a loop).
+    pub const UNROLLED: bool = false;
+}
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for Vessel<T> {
+    fn default() -> Self {
+        Self {
+            solver: ::mpc_runtime::__private::Solver::new(VesselKernels::default()),
+        }
+    }
+}
+impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
+    /// Forgets the previous solution: the next solve starts cold, from zero moves.
+    pub fn reset(&mut self) {
+        self.solver.reset();
+    }
+    /// The moves of the last successful solve.
+    pub fn moves(&self) -> [VesselInput<T>; 3usize] {
+        self.solver.moves().map(VesselInput::from_array)
+    }
+    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+    pub fn start_moves(&self) -> [VesselInput<T>; 3usize] {
+        self.solver.start_moves().map(VesselInput::from_array)
+    }
+    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+    pub fn set_moves(&mut self, moves: &[VesselInput<T>; 3usize]) {
+        self.solver.set_start(moves.map(|m| m.to_array()));
+    }
+    /// The QP of the last linearisation (the tests compare it with the witness's); after
+    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 56usize, 50usize> {
+        self.solver.qp()
+    }
+    /// The QP a solve would build at `moves`: the model linearised and condensed along
+    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+    /// at the iterate before its answer when it stopped on the gradient alone).
+    /// Changes the linearisation, not the moves or the warm start.
+    pub fn qp_at(
+        &mut self,
+        state: &VesselState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &VesselReference<T>,
+        params: &VesselParams<T>,
+    ) -> Result<
+        &::mpc_runtime::qp::QpProblem<T, 56usize, 50usize>,
+        ::mpc_runtime::mpc::SolveError,
+    > {
+        self.solver.qp_at(moves, state, reference, params)
+    }
+    /// The objective of `moves` from `state`: the cost of the declared problem with
+    /// the model simulated, the soft bounds' slacks at their smallest (the
+    /// violations), and the penalties summed over their arrays' entries.
+    pub fn objective(
+        state: &VesselState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &VesselReference<T>,
+        params: &VesselParams<T>,
+    ) -> T {
+        <VesselKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            2usize,
+            3usize,
+            56usize,
+            50usize,
+        >>::predict(moves, state, reference, params)
+            .0
+    }
+    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+    /// where the objective is differentiable (a soft bound exactly at its limit takes
+    /// the side without its slack), by the adjoint: one pass simulating `moves` with
+    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+    /// gradient back. Overwrites the controller's linearisation (not its moves).
+    pub fn objective_gradient(
+        &mut self,
+        state: &VesselState<T>,
+        moves: &[[T; 2usize]; 3usize],
+        reference: &VesselReference<T>,
+        params: &VesselParams<T>,
+    ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
+        <VesselKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            2usize,
+            3usize,
+            56usize,
+            50usize,
+        >>::check(state, reference, params)?;
+        let (_, grad) = <VesselKernels<
+            T,
+        > as ::mpc_runtime::__private::Kernels<
+            T,
+            2usize,
+            3usize,
+            56usize,
+            50usize,
+        >>::value_and_gradient(
+            &mut self.solver.kernels,
+            moves,
+            state,
+            reference,
+            params,
+        )?;
+        Ok(::core::array::from_fn(|c| grad[c / 2usize][c % 2usize]))
     }
     ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    #[allow(clippy::all, unused_variables, unused_mut)]
     pub fn solve(
         &mut self,
         state: &VesselState<T>,
         reference: &VesselReference<T>,
         params: &VesselParams<T>,
     ) -> Result<VesselStep<T>, ::mpc_runtime::mpc::SolveError> {
-        use ::mpc_runtime::mpc::SolveError;
-        Self::check(state, reference, params)?;
-        let warm = self.solver.warm_start();
-        self.ubar.copy_from_slice(self.start.as_flattened());
-        let mut merit = self.linearize_at(state, reference, params)?;
-        let mut operations = Vessel::GENERATED_OPERATIONS;
-        let to_moves = |u: &[T; 6usize]| -> [[T; 2usize]; 3usize] {
-            ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * 2usize + i]))
-        };
-        let mut iterations = 0;
-        let mut qp_iterations = 0;
-        let mut qp_operations = 0;
-        let mut step_length = <T as ::mpc_runtime::Real>::ONE;
-        let mut max_row_violation = <T as ::mpc_runtime::Real>::ZERO;
-        let mut kkt = <T as ::mpc_runtime::Real>::INFINITY;
-        let mut converged = false;
-        loop {
-            if false && iterations > 0 {
-                let z0 = self.nominal_point();
-                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                if kkt <= <T as ::mpc_runtime::Scalar>::constant(0.0) {
-                    converged = true;
-                    break;
-                }
-            }
-            if iterations == 1usize {
-                break;
-            }
-            let solution = *self
-                .solver
-                .solve(&self.qp, ::mpc_runtime::qp::Start::Previous);
-            qp_operations += self.solver.operations();
-            qp_iterations += solution.iterations;
-            if let Some(e) = SolveError::from_qp(solution.status) {
-                if iterations == 0 {
-                    return Err(e);
-                }
-                break;
-            }
-            let qp_converged = solution.status == ::mpc_runtime::qp::QpStatus::Solved;
-            max_row_violation = solution.max_row_violation;
-            self.z = solution.z;
-            self.y_bounds = solution.y_bounds;
-            self.y_rows = solution.y_rows;
-            let qp_objective = solution.objective;
-            iterations += 1;
-            if !false {
-                let z0 = self.nominal_point();
-                kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                for c in 0..6usize {
-                    self.ubar[c] = self.z[c];
-                }
-                converged = qp_converged;
-                break;
-            }
-            let z0 = self.nominal_point();
-            let predicted = self.qp.objective(&z0) - qp_objective;
-            let small = T::from_f64(1e-12)
-                * (<T as ::mpc_runtime::Real>::ONE + ::mpc_runtime::Real::abs(merit));
-            let start = self.ubar;
-            let enough = |trial_merit: T, alpha: T| {
-                trial_merit <= merit - T::from_f64(1e-4) * alpha * predicted
-                    || predicted <= small
-            };
-            let mut alpha = <T as ::mpc_runtime::Real>::ONE;
-            let mut trial: [T; 6usize] = ::core::array::from_fn(|c| self.z[c]);
-            self.ubar = trial;
-            let full = self.linearize_at(state, reference, params);
-            operations += Vessel::GENERATED_OPERATIONS;
-            let mut trial_merit = full.unwrap_or(<T as ::mpc_runtime::Real>::INFINITY);
-            let mut linearised = full.is_ok();
-            if !enough(trial_merit, alpha) {
-                linearised = false;
-                for _ in 1..30 {
-                    alpha = alpha * T::from_f64(0.5);
-                    for c in 0..6usize {
-                        trial[c] = start[c] + alpha * (self.z[c] - start[c]);
-                    }
-                    trial_merit = Self::objective(
-                        state,
-                        &to_moves(&trial),
-                        reference,
-                        params,
-                    );
-                    operations += Vessel::OBJECTIVE_OPERATIONS;
-                    if enough(trial_merit, alpha) {
-                        break;
-                    }
-                }
-            }
-            step_length = alpha;
-            self.ubar = trial;
-            merit = trial_merit;
-            if !linearised {
-                operations += Vessel::GENERATED_OPERATIONS;
-                if self.linearize_at(state, reference, params).is_err() {
-                    self.solver.restore_warm_start(&warm);
-                    return Err(SolveError::ModelNonFinite);
-                }
-            }
-        }
-        let mut bound_projection = <T as ::mpc_runtime::Real>::ZERO;
-        {
-            let p = params.scalars();
-            for j in 0..3usize {
-                for i in 0..2usize {
-                    let v = j * 2usize + i;
-                    let (mut lo, mut hi) = (self.qp.lb[v], self.qp.ub[v]);
-                    self.moves[j][i] = ::mpc_runtime::Real::min(
-                        ::mpc_runtime::Real::max(self.ubar[v], lo),
-                        hi,
-                    );
-                    bound_projection = ::mpc_runtime::Real::max(
-                        bound_projection,
-                        ::mpc_runtime::Real::abs(self.moves[j][i] - self.ubar[v]),
-                    );
-                }
-            }
-        }
-        let projected = bound_projection != <T as ::mpc_runtime::Real>::ZERO || !false;
-        let mut states: [VesselState<T>; 25usize] = ::core::array::from_fn(|k| VesselState::from_array(
-            self.xbar[k + 1],
-        ));
-        let mut objective = merit;
-        if projected {
-            operations += Vessel::OBJECTIVE_OPERATIONS;
-            let (value, predicted) = Self::predict(
-                state,
-                &self.moves,
-                reference,
-                params,
-            );
-            objective = value;
-            states = predicted.map(VesselState::from_array);
-        }
-        let slacks: [T; 50usize] = if false {
-            let z0 = self.nominal_point();
-            ::core::array::from_fn(|s| z0[6usize + s])
-        } else {
-            ::core::array::from_fn(|s| self.z[6usize + s])
-        };
-        self.start = self.moves;
-        ::mpc_runtime::mpc::WarmStart::Shift.apply(&mut self.start);
-        let status = if converged {
-            ::mpc_runtime::mpc::Status::Converged
-        } else {
-            ::mpc_runtime::mpc::Status::MaxIterations
-        };
-        Ok(VesselStep {
-            input: VesselInput::from_array(self.moves[0]),
-            moves: self.moves.map(VesselInput::from_array),
-            states,
-            slacks,
-            objective,
-            iterations,
-            qp_iterations,
-            kkt_residual: kkt,
-            step_length,
-            status,
-            max_row_violation,
-            bound_projection,
-            operations: operations + qp_operations,
-        })
+        self.solver
+            .solve_once(::mpc_runtime::mpc::WarmStart::Shift, state, reference, params)
+            .map(::mpc_runtime::__private::step)
     }
 }
 #[allow(clippy::identity_op)]
@@ -5218,9 +4981,12 @@ for Vessel<T> {
         if moves.len() != 6usize {
             return Err(::mpc_runtime::mpc::SolveError::Dimensions);
         }
-        self.start = ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
-            moves[j * 2usize + i]
-        }));
+        self.solver
+            .set_start(
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    moves[j * 2usize + i]
+                })),
+            );
         Ok(())
     }
     fn reset(&mut self) {

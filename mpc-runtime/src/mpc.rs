@@ -322,6 +322,15 @@ pub struct Outcome<T> {
     pub step_length: T,
 }
 
+/// A record of `N` named values (a controller's state, input or array entry), as arrays in
+/// declaration order.
+pub trait Record<T, const N: usize>: Copy {
+    /// The values in declaration order.
+    fn to_array(&self) -> [T; N];
+    /// The record of values in declaration order.
+    fn from_array(values: [T; N]) -> Self;
+}
+
 /// The answer of a generated controller's `solve` (each controller names its own as
 /// `{Controller}Step`, with its input record `I`, its state record `X`, its `NC` moves, its
 /// horizon `NP` and its `NSL` slacks).

@@ -36,13 +36,28 @@ pub fn floor_eigenvalues<T: Real, const N: usize, const L: usize>(
             k += 1;
         }
     }
+    floor_matrix(&mut a, floor);
+    let mut out = [T::ZERO; L];
+    let mut k = 0;
+    for i in 0..N {
+        for j in 0..=i {
+            out[k] = a[i][j];
+            k += 1;
+        }
+    }
+    out
+}
+
+/// [`floor_eigenvalues`] on a whole symmetric matrix, in place: cyclic Jacobi sweeps until
+/// the off-diagonal part is at rounding, then `A = V diag(max(d, floor)) V'`.
+fn floor_matrix<T: Real, const N: usize>(a: &mut [[T; N]; N], floor: T) {
     let mut v = [[T::ZERO; N]; N];
     for (i, row) in v.iter_mut().enumerate() {
         row[i] = T::ONE;
     }
     let two = T::ONE + T::ONE;
     let mut total = T::ZERO;
-    for row in &a {
+    for row in a.iter() {
         for x in row {
             total += *x * *x;
         }
@@ -87,21 +102,18 @@ pub fn floor_eigenvalues<T: Real, const N: usize, const L: usize>(
             }
         }
     }
-    // A = V diag(d) V'; keep the non-negative eigenvalues.
-    let mut out = [T::ZERO; L];
-    let mut k = 0;
+    // A = V diag(d) V', the eigenvalues raised to the floor.
+    let d: [T; N] = core::array::from_fn(|e| a[e][e].max(floor));
     for i in 0..N {
         for j in 0..=i {
             let mut x = T::ZERO;
             for e in 0..N {
-                let d = a[e][e].max(floor);
-                x += v[i][e] * d * v[j][e];
+                x += v[i][e] * d[e] * v[j][e];
             }
-            out[k] = x;
-            k += 1;
+            a[i][j] = x;
+            a[j][i] = x;
         }
     }
-    out
 }
 
 /// [`floor_eigenvalues`] for `N = 2` (an obstacle's position), in closed form: as given when
@@ -180,31 +192,28 @@ pub const RELATIVE_FLOOR: f64 = 1e-6;
 /// as it is. The exact-Hessian SQP's convexification: where the exact Hessian is positive
 /// definite, the QP is its Newton model; elsewhere, a convex one (the caller
 /// forms the QP's linear term from the gradient after this, so the model keeps it).
-/// `L = K (K + 1) / 2`.
-pub fn convexify_block<T: Real, const N: usize, const K: usize, const L: usize>(
-    h: &mut [[T; N]; N],
-) {
+pub fn convexify_block<T: Real, const N: usize, const K: usize>(h: &mut [[T; N]; N]) {
     // Above the floor already: nothing to raise (and no eigendecomposition to pay for).
     if !indefinite_block::<T, N, K>(h) {
         return;
     }
-    let mut packed = [T::ZERO; L];
+    let mut block = [[T::ZERO; K]; K];
     let mut scale = T::ZERO;
-    let mut k = 0;
     for a in 0..K {
-        for b in 0..=a {
-            packed[k] = h[a][b];
+        for b in 0..K {
+            block[a][b] = h[a][b];
             scale = scale.max(h[a][b].abs());
-            k += 1;
         }
     }
-    let floored = floor_eigenvalues::<T, K, L>(&packed, T::from_f64(RELATIVE_FLOOR) * scale);
-    let mut k = 0;
+    if K == 2 {
+        let floored = floor_2(&[block[0][0], block[1][0], block[1][1]], T::from_f64(RELATIVE_FLOOR) * scale);
+        (h[0][0], h[1][0], h[0][1], h[1][1]) = (floored[0], floored[1], floored[1], floored[2]);
+        return;
+    }
+    floor_matrix(&mut block, T::from_f64(RELATIVE_FLOOR) * scale);
     for a in 0..K {
-        for b in 0..=a {
-            h[a][b] = floored[k];
-            h[b][a] = floored[k];
-            k += 1;
+        for b in 0..K {
+            h[a][b] = block[a][b];
         }
     }
 }

@@ -42,6 +42,16 @@ fn record(ty: &Ident, fields: &[Ident], doc: &str, vis: &syn::Visibility) -> Tok
                 Self { #( #fields: values[#k], )* #marker_init }
             }
         }
+
+        impl<S: Copy> ::mpc_runtime::mpc::Record<S, #n> for #ty<S> {
+            fn to_array(&self) -> [S; #n] {
+                #ty::to_array(self)
+            }
+
+            fn from_array(values: [S; #n]) -> Self {
+                #ty::from_array(values)
+            }
+        }
     }
 }
 

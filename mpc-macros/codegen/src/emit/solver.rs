@@ -1,5 +1,7 @@
-//! The controller: its workspace, `new`/`reset`, and `solve` (simulate and linearise along
-//! the nominal trajectory, condense, set the bounds, solve the QP, report).
+//! The controller: its kernels (simulate and linearise along given moves, condense, set
+//! the bounds, the objective and its gradient), their workspace, and the thin methods that
+//! hand them to the runtime's driver (`mpc_runtime::__private::Solver`), which holds the
+//! algorithms: the QP, the SQP, the warm start, the answer.
 //!
 //! The condensing code comes from [`crate::condense`]'s graph, either unrolled over the
 //! stages or as a loop whose body is one stage unrolled; both evaluate the same operations
@@ -177,7 +179,10 @@ impl<'a> Graph<'a> {
         let zero = quote!(<T as ::mpc_runtime::Real>::ZERO);
         let last = self.c.layout.nc - 1;
         match self.sources[k as usize] {
-            Source::Ubar(c) => quote!(self.ubar[#c]),
+            Source::Ubar(c) => {
+                let (j, i) = (c / self.c.layout.nu, c % self.c.layout.nu);
+                quote!(moves[#j][#i])
+            }
             Source::Uref(i) => quote!(uref[#i]),
             Source::Uprev(i) => quote!(uprev[#i]),
             Source::Jac(s, i) => quote!(self.jac[#s][#i]),
@@ -252,8 +257,8 @@ fn qp_stores(
             for b in 0..=a {
                 stores.push(Store {
                     id: run.h[lower_index(a, b)],
-                    place: quote!(self.qp.h[#a][#b]),
-                    mirror: (a != b).then(|| quote!(self.qp.h[#b][#a])),
+                    place: quote!(qp.h[#a][#b]),
+                    mirror: (a != b).then(|| quote!(qp.h[#b][#a])),
                 });
             }
         }
@@ -261,7 +266,7 @@ fn qp_stores(
     for (a, id) in run.g.iter().enumerate() {
         stores.push(Store {
             id: *id,
-            place: quote!(self.qp.g[#a]),
+            place: quote!(qp.g[#a]),
             mirror: None,
         });
     }
@@ -281,7 +286,7 @@ fn row_stores(layout: &Layout, rows: &[(TokenStream, Vec<SoftRow>)], coeffs: boo
                 for (c, id) in row.coeffs.iter().enumerate() {
                     stores.push(Store {
                         id: *id,
-                        place: quote!(self.qp.a[#r][#c]),
+                        place: quote!(qp.a[#r][#c]),
                         mirror: None,
                     });
                 }
@@ -299,6 +304,8 @@ fn row_stores(layout: &Layout, rows: &[(TokenStream, Vec<SoftRow>)], coeffs: boo
 /// The condensing code: (init of constants, per-solve code, operations, the constant
 /// Hessian's move block for `qp` mode).
 struct Condensing {
+    /// Unrolled over the stages, or a loop.
+    unrolled: bool,
     init: TokenStream,
     per_solve: TokenStream,
     operations: usize,
@@ -357,6 +364,7 @@ fn condensing(layout: &Layout, f: &ModelFunctions, qp_mode: bool, unroll: bool) 
         init.extend(constants);
         if unroll {
             return Condensing {
+                unrolled: true,
                 init,
                 per_solve,
                 operations,
@@ -471,8 +479,8 @@ fn condensing(layout: &Layout, f: &ModelFunctions, qp_mode: bool, unroll: bool) 
         quote! {
             for a in 0..#nuc {
                 for b in 0..=a {
-                    self.qp.h[a][b] = self.hsum[a][b];
-                    self.qp.h[b][a] = self.hsum[a][b];
+                    qp.h[a][b] = self.hsum[a][b];
+                    qp.h[b][a] = self.hsum[a][b];
                 }
             }
         }
@@ -492,10 +500,11 @@ fn condensing(layout: &Layout, f: &ModelFunctions, qp_mode: bool, unroll: bool) 
         }
         #copy_h
         for a in 0..#nuc {
-            self.qp.g[a] = self.gsum[a];
+            qp.g[a] = self.gsum[a];
         }
     };
     Condensing {
+        unrolled: false,
         init,
         per_solve,
         operations,
@@ -548,617 +557,199 @@ fn limit_expr(l: &Limit) -> Option<TokenStream> {
     }
 }
 
+/// The tightest of `limits` (the largest lower or smallest upper limit, by `upper`), in
+/// declaration order; infinite when there is none.
+fn tightest(limits: Vec<TokenStream>, upper: bool) -> TokenStream {
+    let real = quote!(::mpc_runtime::Real);
+    let mut limits = limits.into_iter();
+    let Some(first) = limits.next() else {
+        return if upper {
+            quote!(<T as #real>::INFINITY)
+        } else {
+            quote!(-<T as #real>::INFINITY)
+        };
+    };
+    limits.fold(first, |acc, l| {
+        if upper {
+            quote!(#real::min(#acc, #l))
+        } else {
+            quote!(#real::max(#acc, #l))
+        }
+    })
+}
+
+/// Per input, the tightest limits among `bounds` (input, lower, upper), as two arrays.
+fn per_input(bounds: &[(usize, Limit, Limit)], nu: usize) -> (TokenStream, TokenStream) {
+    let side = |upper: bool| {
+        let items = (0..nu).map(|i| {
+            let limits = bounds
+                .iter()
+                .filter(|(j, _, _)| *j == i)
+                .filter_map(|(_, lo, hi)| limit_expr(if upper { hi } else { lo }))
+                .collect();
+            tightest(limits, upper)
+        });
+        quote!([ #( #items ),* ])
+    };
+    (side(false), side(true))
+}
+
+/// The names and sizes the controller's code uses throughout.
+struct Names {
+    name: syn::Ident,
+    kernels: syn::Ident,
+    state: syn::Ident,
+    input: syn::Ident,
+    params: syn::Ident,
+    reference: syn::Ident,
+    step: syn::Ident,
+    /// The kernel trait with its sizes.
+    kernels_trait: TokenStream,
+    ns: usize,
+    nu: usize,
+    nc: usize,
+    np: usize,
+    nuc: usize,
+    n: usize,
+    m: usize,
+}
+
+impl Names {
+    fn new(model: &Model, layout: &Layout) -> Names {
+        let (nu, nc, n, m) = (layout.nu, layout.nc, layout.n(), layout.m());
+        Names {
+            name: model.name.clone(),
+            kernels: type_name(model, "Kernels"),
+            state: type_name(model, "State"),
+            input: type_name(model, "Input"),
+            params: type_name(model, "Params"),
+            reference: type_name(model, "Reference"),
+            step: type_name(model, "Step"),
+            kernels_trait: quote!(::mpc_runtime::__private::Kernels<T, #nu, #nc, #n, #m>),
+            ns: layout.ns,
+            nu,
+            nc,
+            np: layout.np,
+            nuc: layout.nuc,
+            n,
+            m,
+        }
+    }
+
+    /// `fn name(moves, state, reference, params)`'s arguments, after `moves`.
+    fn arguments(&self) -> TokenStream {
+        let (state, reference, params) = (&self.state, &self.reference, &self.params);
+        quote!(state: &#state<T>, reference: &#reference<T>, params: &#params<T>)
+    }
+
+    fn moves(&self) -> TokenStream {
+        let (nu, nc) = (self.nu, self.nc);
+        quote!([[T; #nu]; #nc])
+    }
+}
+
 /// The controller's fields and methods.
 pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result<Solver> {
-    let name = &model.name;
     let qp_mode = model.mode == Mode::Qp;
-    let (ns, nu, nc, np) = (layout.ns, layout.nu, layout.nc, layout.np);
-    let (nuc, n, m) = (layout.nuc, layout.n(), layout.m());
-    let nj = f.linearize_entries();
-    let no = layout.observed.len();
-    let noj = f.observe_entries();
-    let nsoft = layout.slacks();
-    let np1 = np + 1;
-    let size = np * (ns * ns * nuc + nuc * nuc * no.max(1));
+    let (ns, nuc, no) = (layout.ns, layout.nuc, layout.observed.len());
+    let size = layout.np * (ns * ns * nuc + nuc * nuc * no.max(1));
     let unroll = model.unroll.unwrap_or(size <= UNROLL_THRESHOLD);
     let cond = condensing(layout, f, qp_mode, unroll);
-
-    let real = quote!(::mpc_runtime::Real);
-    let rt = quote!(::mpc_runtime);
-    let zero = quote!(<T as #real>::ZERO);
-    let inf = quote!(<T as #real>::INFINITY);
-
-    // Constants of the QP set once: slack weights and bounds, the rows' slack and increment
-    // coefficients, and whatever the condensing found constant.
-    let mut init = cond.init.clone();
-    for (s, side) in layout.soft.iter().enumerate() {
-        let l1 = constant(&quote!(T), side.weight);
-        let l2 = constant(
-            &quote!(T),
-            2.0 * side.weight * mpc_runtime::mpc::SOFT_L2_PER_L1,
-        );
-        let sign = constant(&quote!(T), if side.upper { -1.0 } else { 1.0 });
-        let base = s * np;
-        init.extend(quote! {
-            for k in 0..#np {
-                let (v, r) = (#nuc + #base + k, #base + k);
-                self.qp.h[v][v] = #l2;
-                self.qp.g[v] = #l1;
-                self.qp.lb[v] = #zero;
-                self.qp.a[r][v] = #sign;
-            }
-        });
-    }
-    for (t, (i, _, _)) in layout.rate.iter().enumerate() {
-        let rows = layout.slacks();
-        let nrate = layout.rate.len();
-        init.extend(quote! {
-            for j in 1..#nc {
-                let r = #rows + (j - 1) * #nrate + #t;
-                self.qp.a[r][j * #nu + #i] = <T as #real>::ONE;
-                self.qp.a[r][(j - 1) * #nu + #i] = -<T as #real>::ONE;
-            }
-        });
-    }
-
-    // With soft bounds, the solver that tries their rows without the slacks first.
-    let solver_type = if nsoft > 0 {
-        quote!(#rt::qp::SoftQpSolver<T, #n, #nuc, #m>)
+    let factor = match &cond.hessian {
+        Some(h) => Some(constant_factor(model, layout, h)?),
+        None => None,
+    };
+    let x = Names::new(model, layout);
+    let costs = Costs::new(layout);
+    let kernels = KernelCode {
+        model,
+        layout,
+        f,
+        x: &x,
+        costs: &costs,
+        cond: &cond,
+        factor: factor.is_some(),
+    };
+    let (name, kernel_ty) = (&x.name, &x.kernels);
+    let backend = if layout.slacks() > 0 {
+        let (n, m) = (x.n, x.m);
+        quote!(::mpc_runtime::qp::SoftQpSolver<T, #n, #nuc, #m>)
     } else {
-        quote!(#rt::qp::DenseQpSolver<T, #n, #m>)
+        let (n, m) = (x.n, x.m);
+        quote!(::mpc_runtime::qp::DenseQpSolver<T, #n, #m>)
     };
-
-    // The constant factor of mode `qp`.
-    let (factor_field, factor_init, factor_const, qp_solve) = match &cond.hessian {
-        Some(hm) => {
-            let mut h = vec![vec![0.0; n]; n];
-            for a in 0..nuc {
-                for b in 0..nuc {
-                    h[a][b] = hm[a][b];
-                }
-            }
-            for (s, side) in layout.soft.iter().enumerate() {
-                for k in 0..np {
-                    let v = nuc + s * np + k;
-                    h[v][v] = 2.0 * side.weight * mpc_runtime::mpc::SOFT_L2_PER_L1;
-                }
-            }
-            let Some(l_inv) = inverse_factor(&h) else {
-                return Err(syn::Error::new(
-                    model.mode_span,
-                    "the condensed QP Hessian is not positive definite, so the minimiser is not \
-                     unique: give every input a weight (`input weight ...;`) or track enough \
-                     quantities",
-                ));
-            };
-            let rows = l_inv.iter().map(|r| quote!([ #( #r ),* ]));
-            (
-                quote!(factor: #rt::qp::QpFactor<T, #n>,),
-                quote!(factor: #rt::__private::factor_from_rows_of_l_inv(
-                    #name::FACTOR.map(|row| row.map(<T as #real>::from_f64))
-                ),),
-                quote! {
-                    /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`.
-                    #[allow(clippy::all)]
-                    const FACTOR: [[f64; #n]; #n] = [ #( #rows ),* ];
-                },
-                quote!(self.solver.solve_factored(&self.qp, &self.factor, #rt::qp::Start::Previous)),
-            )
-        }
-        None => (
-            TokenStream::new(),
-            TokenStream::new(),
-            TokenStream::new(),
-            quote!(self.solver.solve(&self.qp, #rt::qp::Start::Previous)),
-        ),
-    };
-
-    // Simulation (and linearisation) along the nominal moves, with the penalties' clipped
-    // Hessians and gradients summed over their arrays' entries at each predicted state.
-    let simulate = if qp_mode {
-        quote!(let next = #name::step(&self.xbar[k], &u, &p);)
-    } else {
-        quote! {
-            let (next, jac) = #name::linearize(&self.xbar[k], &u, &p);
-            finite_model = finite_model & finite(&jac);
-            self.jac[k] = jac;
-        }
-    };
-    let mut penalty_fields = TokenStream::new();
-    let mut penalty_init = TokenStream::new();
-    let mut penalty_stage = TokenStream::new();
-    let mut penalty_cost = TokenStream::new();
-    for (j, pf) in f.penalties.iter().enumerate() {
-        let (fh, fg) = (format_ident!("pen{}_h", j), format_ident!("pen{}_g", j));
-        let fname = format_ident!("penalty{}", j);
-        let na = pf.args.len();
-        let nh = na * (na + 1) / 2;
-        penalty_fields.extend(quote!(#fh: [[T; #nh]; #np], #fg: [[T; #na]; #np],));
-        penalty_init.extend(quote!(#fh: [[#zero; #nh]; #np], #fg: [[#zero; #na]; #np],));
-        let entries = penalty_entries(model, pf);
-        // The exact Hessian takes the penalty's own; Gauss-Newton its semidefinite part.
-        let clip = (!layout.exact_hessian)
-            .then(|| quote!(let hess = #rt::__private::clip_psd::<T, #na, #nh>(&hess);));
-        penalty_stage.extend(quote! {
-            let mut h = [#zero; #nh];
-            let mut g = [#zero; #na];
-            for e in #entries {
-                let (value, grad, hess) = #name::#fname(&next, &p, &e);
-                cost += value;
-                #clip
-                for i in 0..#nh { h[i] += hess[i]; }
-                for i in 0..#na { g[i] += grad[i]; }
-            }
-            finite_model = finite_model & finite(&h) & finite(&g);
-            self.#fh[k] = h;
-            self.#fg[k] = g;
-        });
-        let vname = format_ident!("penalty{}_value", j);
-        penalty_cost.extend(quote! {
-            for e in #entries {
-                cost += #name::#vname(&x, &p, &e);
-            }
-        });
-    }
-    // The penalties' operations, one entry each, in one of their functions.
-    let penalties_ops = |code: fn(&super::PenaltyFunction) -> &super::code::StraightLine| {
-        f.penalties
-            .iter()
-            .map(|pf| code(pf).operations)
-            .sum::<usize>()
-    };
-    let penalty_ops = penalties_ops(|pf| &pf.code);
-    let per_stage_model_ops = if qp_mode {
-        f.step.operations
-    } else {
-        f.linearize.operations
-    } + f.observe.operations
-        + penalty_ops;
-
-    // Bounds.
-    let mut bounds = TokenStream::new();
-    for (i, lo, hi) in &layout.input_bounds {
-        if let Some(lo) = limit_expr(lo) {
-            bounds.extend(quote!(lo[#i] = #real::max(lo[#i], #lo);));
-        }
-        if let Some(hi) = limit_expr(hi) {
-            bounds.extend(quote!(hi[#i] = #real::min(hi[#i], #hi);));
-        }
-    }
-    bounds.extend(quote! {
-        for j in 0..#nc {
-            for i in 0..#nu {
-                self.qp.lb[j * #nu + i] = lo[i];
-                self.qp.ub[j * #nu + i] = hi[i];
-            }
-        }
-    });
-    for (t, (i, lo, hi)) in layout.rate.iter().enumerate() {
-        let nrate = layout.rate.len();
-        if let Some(lo) = limit_expr(lo) {
-            bounds.extend(quote! {
-                self.qp.lb[#i] = #real::max(self.qp.lb[#i], uprev[#i] + #lo);
-                for j in 1..#nc { self.qp.lba[#nsoft + (j - 1) * #nrate + #t] = #lo; }
-            });
-        }
-        if let Some(hi) = limit_expr(hi) {
-            bounds.extend(quote! {
-                self.qp.ub[#i] = #real::min(self.qp.ub[#i], uprev[#i] + #hi);
-                for j in 1..#nc { self.qp.uba[#nsoft + (j - 1) * #nrate + #t] = #hi; }
-            });
-        }
-    }
-    for (s, side) in layout.soft.iter().enumerate() {
-        let base = s * np;
-        let Some(limit) = limit_expr(&side.limit) else {
-            continue;
-        };
-        let set = if side.upper {
-            quote!(self.qp.uba[r] = #limit - self.offset[r];)
-        } else {
-            quote!(self.qp.lba[r] = #limit - self.offset[r];)
-        };
-        bounds.extend(quote! {
-            for k in 0..#np {
-                let r = #base + k;
-                #set
-            }
-        });
-    }
-
-    // The objective of the moves, the model simulated: what the SQP's line search
-    // decreases and what the QP models at its linearisation point; beside each term, its
-    // derivative in the observed quantities (`dy`, for the adjoint gradient).
-    let mut stage_cost = TokenStream::new();
-    let mut adjoint_cost = TokenStream::new();
-    let term = |t: &crate::condense::Term| {
-        let (o, c) = (t.observed, t.column);
-        let (w, w2) = (
-            constant(&quote!(T), t.weight),
-            constant(&quote!(T), 2.0 * t.weight),
-        );
-        (
-            quote! {
-                let e = obs[#o] - reference.track[k][#c];
-                cost += #w * e * e;
-            },
-            quote!(dy[#o] += #w2 * (obs[#o] - reference.track[k][#c]);),
-        )
-    };
-    for t in &layout.track {
-        let (value, derivative) = term(t);
-        stage_cost.extend(value);
-        adjoint_cost.extend(derivative);
-    }
-    let (terminal_cost, terminal_grad): (TokenStream, TokenStream) =
-        layout.terminal.iter().map(term).unzip();
-    for side in &layout.soft {
-        let o = side.observed;
-        let Some(limit) = limit_expr(&side.limit) else {
-            continue;
-        };
-        let (viol, sign) = if side.upper {
-            (quote!(obs[#o] - #limit), quote!(<T as #real>::ONE))
-        } else {
-            (quote!(#limit - obs[#o]), quote!(-<T as #real>::ONE))
-        };
-        let (w, rho) = (
-            constant(&quote!(T), side.weight),
-            constant(&quote!(T), side.weight * mpc_runtime::mpc::SOFT_L2_PER_L1),
-        );
-        let rho2 = constant(
-            &quote!(T),
-            2.0 * side.weight * mpc_runtime::mpc::SOFT_L2_PER_L1,
-        );
-        stage_cost.extend(quote! {
-            let v = #viol;
-            if v > #zero {
-                cost += #w * v + #rho * v * v;
-            }
-        });
-        adjoint_cost.extend(quote! {
-            let v = #viol;
-            if v > #zero {
-                dy[#o] += #sign * (#w + #rho2 * v);
-            }
-        });
-    }
-    let move_gradient: TokenStream = (0..nu)
-        .map(|i| {
-            let (r2, w2) = (
-                constant(&quote!(T), 2.0 * layout.input_weight[i]),
-                constant(&quote!(T), 2.0 * layout.rate_weight[i]),
-            );
-            quote! {
-                for j in 0..#nc {
-                    let previous = if j == 0 { uprev[#i] } else { moves[j - 1][#i] };
-                    grad[j * #nu + #i] += #r2 * (moves[j][#i] - uref[#i]) + #w2 * (moves[j][#i] - previous);
-                    if j > 0 {
-                        grad[(j - 1) * #nu + #i] -= #w2 * (moves[j][#i] - previous);
-                    }
-                }
-            }
-        })
-        .collect();
-    let move_cost: TokenStream = (0..nu)
-        .map(|i| {
-            let (r, w) = (
-                constant(&quote!(T), layout.input_weight[i]),
-                constant(&quote!(T), layout.rate_weight[i]),
-            );
-            quote! {
-                for j in 0..#nc {
-                    let e = moves[j][#i] - uref[#i];
-                    let d = moves[j][#i] - if j == 0 { uprev[#i] } else { moves[j - 1][#i] };
-                    cost += #r * e * e + #w * d * d;
-                }
-            }
-        })
-        .collect();
-
-    // The objective's gradient by the adjoint: a forward pass storing the Jacobians, then
-    // `lambda = d cost / d x_{k+1}` swept back (`lambda_k = A_k' lambda_{k+1}` plus stage
-    // k's cost gradient), each stage's `B_k' lambda` added to the move it applies.
-    let entry_expr = |e: &Entry, place: &dyn Fn(usize) -> TokenStream| match *e {
-        Entry::Constant(v) => constant(&quote!(T), v),
-        Entry::Variable(i) => place(i),
-    };
-    let jac_at = |i: usize| quote!(self.jac[k][#i]);
-    let obs_jac_at = |i: usize| quote!(self.obs_jac[k][#i]);
-    let a_rows = (0..ns).map(|i| {
-        let row = (0..ns).map(|j| entry_expr(&f.jacobian.0[i * ns + j], &jac_at));
-        quote!([ #( #row ),* ])
-    });
-    let b_rows = (0..ns).map(|i| {
-        let row = (0..nu).map(|j| entry_expr(&f.jacobian.0[ns * ns + i * nu + j], &jac_at));
-        quote!([ #( #row ),* ])
-    });
-    let c_rows = (0..no).map(|o| {
-        let row = (0..ns).map(|i| entry_expr(&f.observe_jacobian.0[o * ns + i], &obs_jac_at));
-        quote!([ #( #row ),* ])
-    });
-    let mut adjoint_penalties = TokenStream::new();
-    let mut adjoint_penalty_stage = TokenStream::new();
-    for (j, pf) in f.penalties.iter().enumerate() {
-        let fg = format_ident!("pen{}_g", j);
-        let gname = format_ident!("penalty{}_gradient", j);
-        let na = pf.args.len();
-        let entries = penalty_entries(model, pf);
-        adjoint_penalty_stage.extend(quote! {
-            let mut g = [#zero; #na];
-            for e in #entries {
-                let (value, grad) = #name::#gname(&next, &p, &e);
-                cost += value;
-                for i in 0..#na { g[i] += grad[i]; }
-            }
-            finite_model = finite_model & finite(&g);
-            self.#fg[k] = g;
-        });
-        let args = &pf.args;
-        adjoint_penalties.extend(quote! {
-            for (i, s) in [ #( #args ),* ].iter().enumerate() {
-                lambda[*s] += self.#fg[k][i];
-            }
-        });
-    }
-
-    // The increment limits from the previous move (the first move's are in its box).
-    let increment_window: TokenStream = layout
-        .rate
-        .iter()
-        .map(|(r, lo, hi)| {
-            let lo =
-                limit_expr(lo).map(|l| quote!(lo = #real::max(lo, self.moves[j - 1][i] + #l);));
-            let hi =
-                limit_expr(hi).map(|h| quote!(hi = #real::min(hi, self.moves[j - 1][i] + #h);));
-            quote! {
-                if j > 0 && i == #r {
-                    #lo
-                    #hi
-                }
-            }
-        })
-        .collect();
-    let state = type_name(model, "State");
-    let input = type_name(model, "Input");
-    let params = type_name(model, "Params");
-    let reference = type_name(model, "Reference");
-    let step = type_name(model, "Step");
-    let condense = &cond.per_solve;
-    let generated_ops = np * per_stage_model_ops + cond.operations + 2 * nuc * nuc;
-    // The adjoint gradient: the forward pass with the step's Jacobians and the penalties'
-    // gradients, and the backward sweep (counted dense: the Jacobians' transposes times the
-    // costate, the observed quantities' weighted errors), then the moves' terms.
-    let nobs = layout.observed.len();
-    let gradient_ops = np
-        * (f.linearize.operations
-            + f.observe.operations
-            + penalties_ops(|pf| &pf.gradient)
-            + 2 * (ns * ns + ns * nu + nobs * ns + nobs))
-        + 8 * nuc;
-    let objective_ops = np
-        * (f.step.operations + f.observed.operations + penalties_ops(|pf| &pf.value) + 3 * nobs)
-        + 6 * nuc;
-    let last_move = nc - 1;
-    let loop_note = if unroll {
-        "unrolled"
-    } else {
-        "looped over the stages"
-    };
-    let (max_iter, tol, line_search) = match model.mode {
-        Mode::Sqp { max_iter, tol } => (max_iter, tol, true),
-        _ => (1, 0.0, false),
-    };
-    // Without soft rows, the KKT residual at a point needs only the objective's gradient
-    // there (the box and the increment rows do not move with the linearisation): after a
-    // step short enough for the Newton model to have been accurate, the SQP checks that
-    // first, by the adjoint, and if the point is not optimal yet takes one more QP on the
-    // same Hessian with that gradient. "Short": at most 100 sqrt(tol) relative, measured on
-    // the re-planner's benchmark solves (callgrind, `solve_loop replanner`, instructions a
-    // solve): 18,800 with 10 sqrt(tol), 17,400 with 100, 17,800 with 1,000 and checking
-    // always (from the shifted moves, before the reused Hessian, 100 was also the best).
-    let gradient_first_step = constant(&quote!(T), 100.0 * tol.sqrt());
-    let gradient_first = (nsoft == 0 && line_search).then(|| {
-        let tol = constant(&quote!(T), tol);
-        quote! {
-            let step_size = (0..#nuc).fold(#zero, |m, c| #real::max(m, #real::abs(self.z[c] - start[c])));
-            let scale = (0..#nuc).fold(<T as #real>::ONE, |m, c| #real::max(m, #real::abs(start[c])));
-            if step_size <= #gradient_first_step * scale {
-                let trial: [T; #nuc] = ::core::array::from_fn(|c| self.z[c]);
-                operations += #name::GRADIENT_OPERATIONS;
-                if let Ok((f, grad)) = self.value_and_gradient(state, &to_moves(&trial), reference, params) {
-                    if enough(f, <T as #real>::ONE) {
-                        let r = self.kkt_residual_with(&grad, &trial, &self.y_bounds, &self.y_rows);
-                        if r <= #tol || !hessian_reused {
-                            self.ubar = trial;
-                            merit = f;
-                            step_length = <T as #real>::ONE;
-                            kkt = r;
-                            if r <= #tol {
-                                converged = true;
-                                break;
-                            }
-                            // Not optimal yet, but the step was short: the next QP keeps this
-                            // Hessian and takes the gradient here, a gradient pass instead of
-                            // a linearisation (once per linearisation: the Newton step on a
-                            // Hessian one short step old converges nearly as fast).
-                            let hz = self.qp.hessian_times(&trial);
-                            for c in 0..#nuc {
-                                self.qp.g[c] = grad[c] - hz[c];
-                            }
-                            hessian_reused = true;
-                            continue;
-                        }
-                    }
-                }
-            }
-        }
-    });
-    // Only the gradient-first check reuses a Hessian.
-    // Right after that step the loop's own KKT check would repeat the one that sent it on.
-    let (reuse_declare, reuse_reset, reuse_checked) = if gradient_first.is_some() {
-        (
-            quote! {
-                // Whether the QP's Hessian has already served a step since its linearisation.
-                let mut hessian_reused = false;
-            },
-            quote!(hessian_reused = false;),
-            quote!(&&!hessian_reused),
-        )
-    } else {
-        (TokenStream::new(), TokenStream::new(), TokenStream::new())
-    };
-    let tol = constant(&quote!(T), tol);
-    let warm_start = super::warm_start(model);
-    let (nominal, taken) = match model.warm_start {
-        WarmStart::Shift => (
-            "the previous moves shifted by one stage",
-            "shifted by one stage",
-        ),
-        WarmStart::Previous => ("the previous moves as they were", "as they were"),
-    };
-    let moves_doc = "The moves of the last successful solve.";
-    let (start_doc, set_moves_doc) = if model.mode == Mode::Qp {
-        (
-            "The moves the next solve would start from (a linear model's solve does not use \
-             them): the last answer's, or what [`Self::set_moves`] set."
-                .to_string(),
-            "Sets the moves the next solve starts from (a linear model's solve does not use \
-             them)."
-                .to_string(),
-        )
-    } else {
-        (
-            format!(
-                "The moves the next solve starts from: the last answer's moves {taken}, or \
-                 exactly what [`Self::set_moves`] set since."
-            ),
-            "Sets exactly the moves the next solve starts from (its nominal moves: the \
-             linearisation point, or the SQP's first iterate)."
-                .to_string(),
-        )
-    };
-    let how = match model.mode {
-        Mode::Qp => "solves the QP of the linear model exactly".to_string(),
-        Mode::Ltv | Mode::Rti => format!(
-            "linearises the model along the trajectory simulated under {nominal}, condenses and solves one QP, and takes its answer (one real-time iteration)"
-        ),
-        Mode::Sqp { max_iter, .. } => format!(
-            "runs up to {max_iter} SQP iterations from {nominal}: each linearises along the current moves ({}), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance",
-            if layout.exact_hessian {
-                "the exact Hessian of the objective in the moves, the model's curvature carried by second-order sensitivities, its eigenvalues floored so the QP stays convex"
-            } else {
-                "Gauss-Newton Hessian for the squares, clipped Hessians for the penalties"
-            }
-        ),
-    };
-    let solve_doc = format!(
-        "Solves one step: {how}. The condensing is {loop_note}; each QP starts warm from the \
-         previous working set. Allocates nothing and never panics: an unusable argument or \
-         outcome is an `Err`, and leaves the controller as it was."
-    );
-    let (offset_field, offset_init) = if nsoft > 0 {
-        (
-            quote!(offset: [T; #nsoft],),
-            quote!(offset: [#zero; #nsoft],),
-        )
-    } else {
-        (TokenStream::new(), TokenStream::new())
-    };
-    let pairs = layout.move_pairs();
-    let (looped_fields, looped_init) = if unroll {
-        (TokenStream::new(), TokenStream::new())
-    } else if layout.exact_hessian {
-        (
-            quote!(sens: [[T; #nuc]; #ns], hsum: [[T; #nuc]; #nuc], gsum: [T; #nuc], curv: [[T; #pairs]; #ns],),
-            quote!(sens: [[#zero; #nuc]; #ns], hsum: [[#zero; #nuc]; #nuc], gsum: [#zero; #nuc], curv: [[#zero; #pairs]; #ns],),
-        )
-    } else {
-        (
-            quote!(sens: [[T; #nuc]; #ns], hsum: [[T; #nuc]; #nuc], gsum: [T; #nuc],),
-            quote!(sens: [[#zero; #nuc]; #ns], hsum: [[#zero; #nuc]; #nuc], gsum: [#zero; #nuc],),
-        )
-    };
-    // The exact Hessian's condensed move block, made positive definite: where it is
-    // indefinite, the condensing runs again on the
-    // Gauss-Newton terms: the model's curvature entries zeroed, each stage's penalty Hessian
-    // clipped to its semidefinite part. A floored indefinite block gives steps the line
-    // search cuts to little progress: on `ObstacleUnicycleExact` against the witness, 17 of
-    // 200 cases stopped at the 200-iteration cap without this and 1 with it (mean
-    // iterations 17.1 and 11.7; Gauss-Newton alone 23.2).
-    let condense_step = if layout.exact_hessian {
-        let (jac_from, obs_from) = (f.jacobian.1.len(), f.observe_jacobian.1.len());
-        let clip: TokenStream = f
-            .penalties
-            .iter()
-            .enumerate()
-            .map(|(j, pf)| {
-                let fh = format_ident!("pen{}_h", j);
-                let na = pf.args.len();
-                let nh = na * (na + 1) / 2;
-                quote!(self.#fh[k] = #rt::__private::clip_psd::<T, #na, #nh>(&self.#fh[k]);)
-            })
-            .collect();
-        quote! {
-            let mut gauss_newton = false;
-            loop {
-                #condense
-                if gauss_newton || !#rt::__private::indefinite_block::<T, #n, #nuc>(&self.qp.h) {
-                    break;
-                }
-                gauss_newton = true;
-                for k in 0..#np {
-                    for i in #jac_from..#nj {
-                        self.jac[k][i] = #zero;
-                    }
-                    for i in #obs_from..#noj {
-                        self.obs_jac[k][i] = #zero;
-                    }
-                    #clip
-                }
-            }
-            // Positive definite unless the Gauss-Newton terms replaced it: only those can
-            // still have an eigenvalue below the floor.
-            if gauss_newton {
-                #rt::__private::convexify_block::<T, #n, #nuc, #pairs>(&mut self.qp.h);
-            }
-        }
-    } else {
-        quote!(#condense)
-    };
+    let (nu, nc, n, m) = (x.nu, x.nc, x.n, x.m);
     let fields = quote! {
-        qp: #rt::qp::QpProblem<T, #n, #m>,
-        solver: #solver_type,
-        #factor_field
-        moves: [[T; #nu]; #nc],
-        start: [[T; #nu]; #nc],
-        ubar: [T; #nuc],
-        xbar: [[T; #ns]; #np1],
-        jac: [[T; #nj]; #np],
-        obs: [[T; #no]; #np],
-        obs_jac: [[T; #noj]; #np],
-        #penalty_fields
-        #offset_field
-        #looped_fields
-        z: [T; #n],
-        y_bounds: [T; #n],
-        y_rows: [T; #m],
+        solver: ::mpc_runtime::__private::Solver<T, #kernel_ty<T>, #backend, #nu, #nc, #nuc, #n, #m>,
     };
-    let nominal_slacks = if nsoft > 0 {
-        quote! {
-            for r in 0..#nsoft {
-                let mut v = #zero;
-                for c in 0..#nuc {
-                    v += self.qp.a[r][c] * self.ubar[c];
-                }
-                let s = if #real::is_finite(self.qp.uba[r]) { v - self.qp.uba[r] } else { self.qp.lba[r] - v };
-                z[#nuc + r] = #real::max(s, #zero);
+    let kernel_items = kernels.emit();
+    let constants = controller_constants(model, layout, f, (unroll, cond.operations), factor.as_deref());
+    let methods = controller_methods(model, layout, &x, unroll);
+    let flat = flat_impl(model, layout, f, &x);
+    let items = quote! {
+        #kernel_items
+        #constants
+
+        impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for #name<T> {
+            fn default() -> Self {
+                Self { solver: ::mpc_runtime::__private::Solver::new(#kernel_ty::default()) }
             }
         }
-    } else {
-        TokenStream::new()
+
+        #methods
+        #flat
     };
-    let items = quote! {
+    Ok(Solver { fields, items })
+}
+
+/// The rows of `L^-1` of mode `qp`'s constant Hessian (the moves' block and the slacks'
+/// diagonal), or the error that it is not positive definite.
+fn constant_factor(model: &Model, layout: &Layout, hm: &[Vec<f64>]) -> syn::Result<Vec<Vec<f64>>> {
+    let (nuc, n, np) = (layout.nuc, layout.n(), layout.np);
+    let mut h = vec![vec![0.0; n]; n];
+    for a in 0..nuc {
+        for b in 0..nuc {
+            h[a][b] = hm[a][b];
+        }
+    }
+    for (s, side) in layout.soft.iter().enumerate() {
+        for k in 0..np {
+            let v = nuc + s * np + k;
+            h[v][v] = 2.0 * side.weight * mpc_runtime::mpc::SOFT_L2_PER_L1;
+        }
+    }
+    inverse_factor(&h).ok_or_else(|| {
+        syn::Error::new(
+            model.mode_span,
+            "the condensed QP Hessian is not positive definite, so the minimiser is not \
+             unique: give every input a weight (`input weight ...;`) or track enough \
+             quantities",
+        )
+    })
+}
+
+/// The controller's constants: the operation counts, the form of the condensing and the
+/// constant factor.
+fn controller_constants(
+    model: &Model,
+    layout: &Layout,
+    f: &ModelFunctions,
+    (unroll, condensing_operations): (bool, usize),
+    factor: Option<&[Vec<f64>]>,
+) -> TokenStream {
+    let name = &model.name;
+    let ops = operation_counts(model, layout, f, condensing_operations);
+    let (generated_ops, gradient_ops, objective_ops) = (ops.linearization, ops.gradient, ops.objective);
+    let n = layout.n();
+    let factor_const = factor.map(|l_inv| {
+        let rows = l_inv.iter().map(|r| quote!([ #( #r ),* ]));
+        quote! {
+            /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`.
+            #[allow(clippy::all)]
+            const FACTOR: [[f64; #n]; #n] = [ #( #rows ),* ];
+        }
+    });
+    quote! {
         impl #name {
             /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
             pub fn new() -> Self {
@@ -1182,81 +773,333 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
 
             #factor_const
         }
+    }
+}
 
-        impl<T: #real + #rt::Scalar> Default for #name<T> {
-            fn default() -> Self {
-                let mut c = Self {
-                    qp: #rt::qp::QpProblem::unconstrained(),
-                    solver: ::core::default::Default::default(),
-                    #factor_init
-                    moves: [[#zero; #nu]; #nc],
-                    start: [[#zero; #nu]; #nc],
-                    ubar: [#zero; #nuc],
-                    xbar: [[#zero; #ns]; #np1],
-                    jac: [[#zero; #nj]; #np],
-                    obs: [[#zero; #no]; #np],
-                    obs_jac: [[#zero; #noj]; #np],
-                    #penalty_init
-                    #offset_init
-                    #looped_init
-                    z: [#zero; #n],
-                    y_bounds: [#zero; #n],
-                    y_rows: [#zero; #m],
-                };
-                c.init();
-                c
+/// The arithmetic of one pass of each kind, counted in the macro.
+struct OperationCounts {
+    linearization: usize,
+    gradient: usize,
+    objective: usize,
+}
+
+fn operation_counts(
+    model: &Model,
+    layout: &Layout,
+    f: &ModelFunctions,
+    condensing_operations: usize,
+) -> OperationCounts {
+    let qp_mode = model.mode == Mode::Qp;
+    let (ns, nu, np, nuc) = (layout.ns, layout.nu, layout.np, layout.nuc);
+    let nobs = layout.observed.len();
+    // The penalties' operations, one entry each, in one of their functions.
+    let penalties_ops = |code: fn(&super::PenaltyFunction) -> &super::code::StraightLine| {
+        f.penalties
+            .iter()
+            .map(|pf| code(pf).operations)
+            .sum::<usize>()
+    };
+    let per_stage_model_ops = if qp_mode {
+        f.step.operations
+    } else {
+        f.linearize.operations
+    } + f.observe.operations
+        + penalties_ops(|pf| &pf.code);
+    // The adjoint gradient: the forward pass with the step's Jacobians and the penalties'
+    // gradients, and the backward sweep (counted dense: the Jacobians' transposes times the
+    // costate, the observed quantities' weighted errors), then the moves' terms.
+    OperationCounts {
+        linearization: np * per_stage_model_ops + condensing_operations + 2 * nuc * nuc,
+        gradient: np
+            * (f.linearize.operations
+                + f.observe.operations
+                + penalties_ops(|pf| &pf.gradient)
+                + 2 * (ns * ns + ns * nu + nobs * ns + nobs))
+            + 8 * nuc,
+        objective: np
+            * (f.step.operations + f.observed.operations + penalties_ops(|pf| &pf.value) + 3 * nobs)
+            + 6 * nuc,
+    }
+}
+
+/// The objective's terms as code: what the linearisation, the adjoint gradient and the
+/// prediction sum at each stage and over the moves, beside each term its derivative in the
+/// observed quantities (`dy`, for the adjoint gradient).
+struct Costs {
+    /// Stage `k`'s tracking and soft-bound terms, at `obs`.
+    stage: TokenStream,
+    /// Their derivatives in the observed quantities, into `dy`.
+    stage_derivative: TokenStream,
+    /// The terminal terms (at the last stage), if any.
+    terminal: Option<TokenStream>,
+    /// Their derivatives.
+    terminal_derivative: Option<TokenStream>,
+    /// The input and increment terms of `moves`.
+    moves: TokenStream,
+    /// Their gradient in the moves, into the flat `grad`.
+    moves_gradient: TokenStream,
+}
+
+impl Costs {
+    fn new(layout: &Layout) -> Costs {
+        let real = quote!(::mpc_runtime::Real);
+        let zero = quote!(<T as #real>::ZERO);
+        let t = |v: f64| constant(&quote!(T), v);
+        let term = |term: &crate::condense::Term| {
+            let (o, c) = (term.observed, term.column);
+            let (w, w2) = (t(term.weight), t(2.0 * term.weight));
+            (
+                quote! {
+                    let e = obs[#o] - reference.track[k][#c];
+                    cost += #w * e * e;
+                },
+                quote!(dy[#o] += #w2 * (obs[#o] - reference.track[k][#c]);),
+            )
+        };
+        let (mut stage, mut stage_derivative): (TokenStream, TokenStream) =
+            layout.track.iter().map(term).unzip();
+        let (terminal, terminal_derivative): (TokenStream, TokenStream) =
+            layout.terminal.iter().map(term).unzip();
+        for side in &layout.soft {
+            let o = side.observed;
+            let Some(limit) = limit_expr(&side.limit) else {
+                continue;
+            };
+            let (viol, sign) = if side.upper {
+                (quote!(obs[#o] - #limit), quote!(<T as #real>::ONE))
+            } else {
+                (quote!(#limit - obs[#o]), quote!(-<T as #real>::ONE))
+            };
+            let l2 = side.weight * mpc_runtime::mpc::SOFT_L2_PER_L1;
+            let (w, rho, rho2) = (t(side.weight), t(l2), t(2.0 * l2));
+            stage.extend(quote! {
+                let v = #viol;
+                if v > #zero {
+                    cost += #w * v + #rho * v * v;
+                }
+            });
+            stage_derivative.extend(quote! {
+                let v = #viol;
+                if v > #zero {
+                    dy[#o] += #sign * (#w + #rho2 * v);
+                }
+            });
+        }
+        let (nu, nc) = (layout.nu, layout.nc);
+        let mut moves = TokenStream::new();
+        let mut moves_gradient = TokenStream::new();
+        for i in 0..nu {
+            let (r, w) = (layout.input_weight[i], layout.rate_weight[i]);
+            let (r1, w1, r2, w2) = (t(r), t(w), t(2.0 * r), t(2.0 * w));
+            moves.extend(quote! {
+                for j in 0..#nc {
+                    let e = moves[j][#i] - uref[#i];
+                    let d = moves[j][#i] - if j == 0 { uprev[#i] } else { moves[j - 1][#i] };
+                    cost += #r1 * e * e + #w1 * d * d;
+                }
+            });
+            moves_gradient.extend(quote! {
+                for j in 0..#nc {
+                    let previous = if j == 0 { uprev[#i] } else { moves[j - 1][#i] };
+                    grad[j * #nu + #i] += #r2 * (moves[j][#i] - uref[#i]) + #w2 * (moves[j][#i] - previous);
+                    if j > 0 {
+                        grad[(j - 1) * #nu + #i] -= #w2 * (moves[j][#i] - previous);
+                    }
+                }
+            });
+        }
+        let present = |code: TokenStream| (!code.is_empty()).then_some(code);
+        Costs {
+            stage,
+            stage_derivative,
+            terminal: present(terminal),
+            terminal_derivative: present(terminal_derivative),
+            moves,
+            moves_gradient,
+        }
+    }
+
+    /// The terminal terms at the last stage `np - 1`, where there are any.
+    fn at_terminal(code: &Option<TokenStream>, np: usize) -> Option<TokenStream> {
+        let last = np - 1;
+        code.as_ref().map(|c| quote!(if k == #last { #c }))
+    }
+}
+
+/// The kernels of one controller: their workspace struct and their `Kernels` impl.
+struct KernelCode<'a> {
+    model: &'a Model,
+    layout: &'a Layout,
+    f: &'a ModelFunctions,
+    x: &'a Names,
+    costs: &'a Costs,
+    cond: &'a Condensing,
+    /// Mode `qp`'s constant factor is in the workspace.
+    factor: bool,
+}
+
+impl KernelCode<'_> {
+    fn emit(&self) -> TokenStream {
+        let x = self.x;
+        let (name, kernels, kernels_trait) = (&x.name, &x.kernels, &x.kernels_trait);
+        let (state, reference, params) = (&x.state, &x.reference, &x.params);
+        let (ns, np, n) = (x.ns, x.np, x.n);
+        let (fields, defaults) = self.workspace();
+        let doc = format!("The kernels of [`{name}`]'s problem and their workspace.");
+        let exact = self
+            .layout
+            .exact_hessian
+            .then(|| quote!(const EXACT_HESSIAN: bool = true;));
+        let factor = self.factor.then(|| {
+            quote! {
+                fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, #n>> {
+                    Some(&self.factor)
+                }
+            }
+        });
+        let gauss_newton = self.gauss_newton();
+        let methods = [
+            self.init(),
+            self.check(),
+            self.linearize(),
+            self.condense(),
+            self.bounds(),
+            self.increment_limits(),
+            self.gradient(),
+            self.predict(),
+        ];
+        quote! {
+            #[doc = #doc]
+            #[derive(Clone, Debug)]
+            struct #kernels<T> {
+                #fields
+            }
+
+            impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for #kernels<T> {
+                fn default() -> Self {
+                    Self { #defaults }
+                }
+            }
+
+            #[allow(clippy::all, unused_variables, unused_mut)]
+            impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> #kernels_trait for #kernels<T> {
+                type State = #state<T>;
+                type Reference = #reference<T>;
+                type Params = #params<T>;
+                type States = [[T; #ns]; #np];
+                const LINEARIZATION_OPERATIONS: usize = #name::GENERATED_OPERATIONS;
+                const GRADIENT_OPERATIONS: usize = #name::GRADIENT_OPERATIONS;
+                const OBJECTIVE_OPERATIONS: usize = #name::OBJECTIVE_OPERATIONS;
+                #exact
+
+                #( #methods )*
+                #gauss_newton
+                #factor
+
+                fn states(&self) -> [[T; #ns]; #np] {
+                    ::core::array::from_fn(|k| self.xbar[k + 1])
+                }
             }
         }
+    }
 
-        impl<T: #real + #rt::Scalar> #name<T> {
-            #[allow(clippy::all)]
-            fn init(&mut self) {
+    /// The workspace's fields and their zero values.
+    fn workspace(&self) -> (TokenStream, TokenStream) {
+        let (layout, f, x) = (self.layout, self.f, self.x);
+        let zero = quote!(<T as ::mpc_runtime::Real>::ZERO);
+        let (ns, np, nuc, n) = (x.ns, x.np, x.nuc, x.n);
+        let (np1, nj, no, noj) = (np + 1, f.linearize_entries(), layout.observed.len(), f.observe_entries());
+        let mut fields = quote! {
+            xbar: [[T; #ns]; #np1],
+            jac: [[T; #nj]; #np],
+            obs: [[T; #no]; #np],
+            obs_jac: [[T; #noj]; #np],
+        };
+        let mut defaults = quote! {
+            xbar: [[#zero; #ns]; #np1],
+            jac: [[#zero; #nj]; #np],
+            obs: [[#zero; #no]; #np],
+            obs_jac: [[#zero; #noj]; #np],
+        };
+        for (j, pf) in f.penalties.iter().enumerate() {
+            let (fh, fg) = (format_ident!("pen{}_h", j), format_ident!("pen{}_g", j));
+            let na = pf.args.len();
+            let nh = na * (na + 1) / 2;
+            fields.extend(quote!(#fh: [[T; #nh]; #np], #fg: [[T; #na]; #np],));
+            defaults.extend(quote!(#fh: [[#zero; #nh]; #np], #fg: [[#zero; #na]; #np],));
+        }
+        let nsoft = layout.slacks();
+        if nsoft > 0 {
+            fields.extend(quote!(offset: [T; #nsoft],));
+            defaults.extend(quote!(offset: [#zero; #nsoft],));
+        }
+        if !self.cond.unrolled {
+            fields.extend(quote!(sens: [[T; #nuc]; #ns], hsum: [[T; #nuc]; #nuc], gsum: [T; #nuc],));
+            defaults.extend(quote!(sens: [[#zero; #nuc]; #ns], hsum: [[#zero; #nuc]; #nuc], gsum: [#zero; #nuc],));
+            if layout.exact_hessian {
+                let pairs = layout.move_pairs();
+                fields.extend(quote!(curv: [[T; #pairs]; #ns],));
+                defaults.extend(quote!(curv: [[#zero; #pairs]; #ns],));
+            }
+        }
+        if self.factor {
+            let name = &x.name;
+            fields.extend(quote!(factor: ::mpc_runtime::qp::QpFactor<T, #n>,));
+            defaults.extend(quote! {
+                factor: ::mpc_runtime::__private::factor_from_rows_of_l_inv(
+                    #name::FACTOR.map(|row| row.map(<T as ::mpc_runtime::Real>::from_f64))
+                ),
+            });
+        }
+        (fields, defaults)
+    }
+
+    /// What never changes in the QP: the slacks' weights and bounds, the rows' slack and
+    /// increment coefficients, and whatever the condensing found constant.
+    fn init(&self) -> TokenStream {
+        let (layout, x) = (self.layout, self.x);
+        let (nu, nc, np, nuc, n, m) = (x.nu, x.nc, x.np, x.nuc, x.n, x.m);
+        let t = |v: f64| constant(&quote!(T), v);
+        let mut init = self.cond.init.clone();
+        for (s, side) in layout.soft.iter().enumerate() {
+            let l1 = t(side.weight);
+            let l2 = t(2.0 * side.weight * mpc_runtime::mpc::SOFT_L2_PER_L1);
+            let sign = t(if side.upper { -1.0 } else { 1.0 });
+            let base = s * np;
+            init.extend(quote! {
+                for k in 0..#np {
+                    let (v, r) = (#nuc + #base + k, #base + k);
+                    qp.h[v][v] = #l2;
+                    qp.g[v] = #l1;
+                    qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+                    qp.a[r][v] = #sign;
+                }
+            });
+        }
+        let (rows, nrate) = (layout.slacks(), layout.rate.len());
+        for (t, (i, _, _)) in layout.rate.iter().enumerate() {
+            init.extend(quote! {
+                for j in 1..#nc {
+                    let r = #rows + (j - 1) * #nrate + #t;
+                    qp.a[r][j * #nu + #i] = <T as ::mpc_runtime::Real>::ONE;
+                    qp.a[r][(j - 1) * #nu + #i] = -<T as ::mpc_runtime::Real>::ONE;
+                }
+            });
+        }
+        quote! {
+            fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, #n, #m>) {
                 #init
             }
+        }
+    }
 
-            /// Forgets the previous solution: the next solve starts cold, from zero moves.
-            pub fn reset(&mut self) {
-                self.moves = [[#zero; #nu]; #nc];
-                self.start = [[#zero; #nu]; #nc];
-                self.solver.reset();
-            }
-
-            #[doc = #moves_doc]
-            pub fn moves(&self) -> [#input<T>; #nc] {
-                self.moves.map(#input::from_array)
-            }
-
-            #[doc = #start_doc]
-            pub fn start_moves(&self) -> [#input<T>; #nc] {
-                self.start.map(#input::from_array)
-            }
-
-            #[doc = #set_moves_doc]
-            pub fn set_moves(&mut self, moves: &[#input<T>; #nc]) {
-                self.start = moves.map(|m| m.to_array());
-            }
-
-            /// The QP of the last linearisation (the tests compare it with the witness's); after
-            /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
-            pub fn qp(&self) -> &#rt::qp::QpProblem<T, #n, #m> {
-                &self.qp
-            }
-
-            /// The QP a solve would build at `moves`: the model linearised and condensed along
-            /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
-            /// at the iterate before its answer when it stopped on the gradient alone).
-            /// Changes the linearisation, not the moves or the warm start.
-            pub fn qp_at(&mut self, state: &#state<T>, moves: &[[T; #nu]; #nc], reference: &#reference<T>, params: &#params<T>) -> Result<&#rt::qp::QpProblem<T, #n, #m>, #rt::mpc::SolveError> {
-                Self::check(state, reference, params)?;
-                self.ubar.copy_from_slice(moves.as_flattened());
-                self.linearize_at(state, reference, params)?;
-                Ok(&self.qp)
-            }
-
-            /// `Err` for a non-finite argument.
-            fn check(state: &#state<T>, reference: &#reference<T>, params: &#params<T>) -> Result<(), #rt::mpc::SolveError> {
-                use #rt::mpc::{Argument, SolveError};
-                let finite = |v: &[T]| v.iter().all(|x| #real::is_finite(*x));
+    fn check(&self) -> TokenStream {
+        let x = self.x;
+        let (state, reference, params) = (&x.state, &x.reference, &x.params);
+        quote! {
+            fn check(state: &#state<T>, reference: &#reference<T>, params: &#params<T>) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+                use ::mpc_runtime::mpc::{Argument, SolveError};
+                let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
                 if !finite(&state.to_array()) {
                     return Err(SolveError::NonFinite(Argument::State));
                 }
@@ -1271,14 +1114,58 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 }
                 Ok(())
             }
+        }
+    }
 
-            /// Simulates and linearises the model along the nominal moves `self.ubar`,
-            /// evaluates the penalties, condenses, and sets the QP's bounds; returns the
-            /// objective of the nominal moves, [`Self::objective`]'s sums in its order, from
-            /// the values the linearisation computes anyway (the SQP's line search needs no
-            /// other pass at a point it linearises).
-            #[allow(clippy::all, unused_variables, unused_mut)]
-            fn linearize_at(&mut self, state: &#state<T>, reference: &#reference<T>, params: &#params<T>) -> Result<T, #rt::mpc::SolveError> {
+    /// The simulation and linearisation along `moves`, the penalties' clipped Hessians and
+    /// gradients summed over their arrays' entries at each predicted state, and the objective
+    /// of `moves` from the values it makes anyway (the line search needs no other pass at a
+    /// point the SQP linearises).
+    fn linearize(&self) -> TokenStream {
+        let (model, layout, f, x) = (self.model, self.layout, self.f, self.x);
+        let (name, args, moves_ty) = (&x.name, x.arguments(), x.moves());
+        let (np, last) = (x.np, x.nc - 1);
+        let real = quote!(::mpc_runtime::Real);
+        let zero = quote!(<T as #real>::ZERO);
+        let simulate = if model.mode == Mode::Qp {
+            quote!(let next = #name::step(&self.xbar[k], &u, &p);)
+        } else {
+            quote! {
+                let (next, jac) = #name::linearize(&self.xbar[k], &u, &p);
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+            }
+        };
+        let mut penalties = TokenStream::new();
+        for (j, pf) in f.penalties.iter().enumerate() {
+            let (fh, fg) = (format_ident!("pen{}_h", j), format_ident!("pen{}_g", j));
+            let fname = format_ident!("penalty{}", j);
+            let na = pf.args.len();
+            let nh = na * (na + 1) / 2;
+            let entries = penalty_entries(model, pf);
+            // The exact Hessian takes the penalty's own; Gauss-Newton its semidefinite part.
+            let clip = (!layout.exact_hessian).then(|| {
+                quote!(let hess = ::mpc_runtime::__private::clip_psd::<T, #na, #nh>(&hess);)
+            });
+            penalties.extend(quote! {
+                let mut h = [#zero; #nh];
+                let mut g = [#zero; #na];
+                for e in #entries {
+                    let (value, grad, hess) = #name::#fname(&next, &p, &e);
+                    cost += value;
+                    #clip
+                    for i in 0..#nh { h[i] += hess[i]; }
+                    for i in 0..#na { g[i] += grad[i]; }
+                }
+                finite_model = finite_model & finite(&h) & finite(&g);
+                self.#fh[k] = h;
+                self.#fg[k] = g;
+            });
+        }
+        let (stage, moves) = (&self.costs.stage, &self.costs.moves);
+        let terminal = Costs::at_terminal(&self.costs.terminal, np);
+        quote! {
+            fn linearize(&mut self, moves: &#moves_ty, #args) -> Result<T, ::mpc_runtime::mpc::SolveError> {
                 let finite = |v: &[T]| v.iter().fold(true, |ok, x| ok & #real::is_finite(*x));
                 let p = params.scalars();
                 let uref = reference.input.to_array();
@@ -1288,142 +1175,207 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 let mut finite_model = true;
                 self.xbar[0] = state.to_array();
                 for k in 0..#np {
-                    let m = k.min(#last_move);
-                    let u: [T; #nu] = ::core::array::from_fn(|i| self.ubar[m * #nu + i]);
+                    let u = moves[k.min(#last)];
                     #simulate
                     let (obs, obs_jac) = #name::observe(&next, &p);
                     finite_model = finite_model & finite(&next) & finite(&obs) & finite(&obs_jac);
-                    #stage_cost
-                    if k + 1 == #np {
-                        #terminal_cost
-                    }
+                    #stage
+                    #terminal
                     self.obs[k] = obs;
                     self.obs_jac[k] = obs_jac;
-                    #penalty_stage
+                    #penalties
                     self.xbar[k + 1] = next;
                 }
-                let moves: [[T; #nu]; #nc] = ::core::array::from_fn(|j| ::core::array::from_fn(|i| self.ubar[j * #nu + i]));
-                #move_cost
+                #moves
                 if !finite_model {
-                    return Err(#rt::mpc::SolveError::ModelNonFinite);
+                    return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
                 }
-                #condense_step
-                // The QP's linear term: the objective's gradient at ubar (the condensing's
-                // sums) minus H ubar.
-                for a in 0..#nuc {
-                    let mut s = #zero;
-                    for b in 0..#nuc {
-                        s += self.qp.h[a][b] * self.ubar[b];
-                    }
-                    self.qp.g[a] -= s;
-                }
-                let mut lo = [-#inf; #nu];
-                let mut hi = [#inf; #nu];
-                #bounds
                 Ok(cost)
             }
+        }
+    }
 
-            /// The QP's point for the nominal moves: the moves and the smallest slacks that
-            /// hold the soft rows (the violations).
-            fn nominal_point(&self) -> [T; #n] {
-                let mut z = [#zero; #n];
-                z[..#nuc].copy_from_slice(&self.ubar);
-                #nominal_slacks
-                z
-            }
-
-            /// The scaled KKT residual of the current linearisation's point (`nominal_point`)
-            /// with the multipliers `y_bounds`, `y_rows` (convention `Hz + g + y_b + A'y_r
-            /// = 0`): stationarity and complementarity over `max(1, |grad|)`, and the
-            /// violation of the increment rows. The QP models the objective exactly to first
-            /// order, so this is the problem's own KKT residual.
-            #[allow(clippy::all)]
-            fn kkt_residual(&self, z: &[T; #n], y_bounds: &[T; #n], y_rows: &[T; #m]) -> T {
-                let hz = self.qp.hessian_times(z);
-                let grad: [T; #n] = ::core::array::from_fn(|i| hz[i] + self.qp.g[i]);
-                self.kkt_residual_with(&grad, z, y_bounds, y_rows)
-            }
-
-            /// [`Self::kkt_residual`] with the objective's gradient `grad` at `z` given.
-            #[allow(clippy::all)]
-            fn kkt_residual_with(&self, grad: &[T; #n], z: &[T; #n], y_bounds: &[T; #n], y_rows: &[T; #m]) -> T {
-                let mut grad_norm = <T as #real>::ONE;
-                let mut stat = #zero;
-                let mut compl = #zero;
-                let mut primal = #zero;
-                let mut residual: [T; #n] = ::core::array::from_fn(|i| grad[i] + y_bounds[i]);
-                self.qp.add_rows_transpose_times(y_rows, &mut residual);
-                for i in 0..#n {
-                    let gi = grad[i];
-                    grad_norm = #real::max(grad_norm, #real::abs(gi));
-                    stat = #real::max(stat, #real::abs(residual[i]));
-                    let (lb, ub, y) = (self.qp.lb[i], self.qp.ub[i], y_bounds[i]);
-                    if y > #zero && #real::is_finite(ub) { compl = #real::max(compl, y * #real::max(ub - z[i], #zero)); }
-                    if y < #zero && #real::is_finite(lb) { compl = #real::max(compl, -y * #real::max(z[i] - lb, #zero)); }
-                    primal = #real::max(primal, #real::max(lb - z[i], z[i] - ub));
-                }
-                let values = self.qp.rows_times(z);
-                for r in 0..#m {
-                    let (lo, hi, y, v) = (self.qp.lba[r], self.qp.uba[r], y_rows[r], values[r]);
-                    if y > #zero && #real::is_finite(hi) { compl = #real::max(compl, y * #real::max(hi - v, #zero)); }
-                    if y < #zero && #real::is_finite(lo) { compl = #real::max(compl, -y * #real::max(v - lo, #zero)); }
-                }
-                // The soft rows hold by the slacks' choice; the increment rows must hold.
-                for r in #nsoft..#m {
-                    let (lo, hi, v) = (self.qp.lba[r], self.qp.uba[r], values[r]);
-                    primal = #real::max(primal, #real::max(lo - v, v - hi));
-                }
-                #real::max(#real::max(stat, compl) / grad_norm, primal)
-            }
-
-            /// The objective of `moves` from `state`: the cost of the declared problem with
-            /// the model simulated, the soft bounds' slacks at their smallest (the
-            /// violations), and the penalties summed over their arrays' entries.
-            #[allow(clippy::all, unused_variables, unused_mut)]
-            pub fn objective(state: &#state<T>, moves: &[[T; #nu]; #nc], reference: &#reference<T>, params: &#params<T>) -> T {
-                Self::predict(state, moves, reference, params).0
-            }
-
-            /// [`Self::objective`] and the states it simulated, `x_1 .. x_Np` (inlined, so
-            /// that `objective` alone stores none).
-            #[allow(clippy::all, unused_variables, unused_mut)]
-            #[inline(always)]
-            fn predict(state: &#state<T>, moves: &[[T; #nu]; #nc], reference: &#reference<T>, params: &#params<T>) -> (T, [[T; #ns]; #np]) {
-                let p = params.scalars();
+    /// The condensing of the last linearisation.
+    fn condense(&self) -> TokenStream {
+        let x = self.x;
+        let (reference, moves_ty, n, m) = (&x.reference, x.moves(), x.n, x.m);
+        let code = &self.cond.per_solve;
+        quote! {
+            fn condense(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, #n, #m>, moves: &#moves_ty, reference: &#reference<T>) {
                 let uref = reference.input.to_array();
                 let uprev = reference.previous_input.to_array();
-                let mut cost = #zero;
-                let mut x = state.to_array();
-                let mut states = [[#zero; #ns]; #np];
+                #code
+            }
+        }
+    }
+
+    /// With the exact Hessian: the model's curvature entries zeroed, each stage's penalty
+    /// Hessian clipped to its semidefinite part.
+    fn gauss_newton(&self) -> Option<TokenStream> {
+        let (layout, f, x) = (self.layout, self.f, self.x);
+        if !layout.exact_hessian {
+            return None;
+        }
+        let np = x.np;
+        let zero = quote!(<T as ::mpc_runtime::Real>::ZERO);
+        let mut body = TokenStream::new();
+        let (jac_from, nj) = (f.jacobian.1.len(), f.linearize_entries());
+        if jac_from < nj {
+            body.extend(quote!(for i in #jac_from..#nj { self.jac[k][i] = #zero; }));
+        }
+        let (obs_from, noj) = (f.observe_jacobian.1.len(), f.observe_entries());
+        if obs_from < noj {
+            body.extend(quote!(for i in #obs_from..#noj { self.obs_jac[k][i] = #zero; }));
+        }
+        for (j, pf) in f.penalties.iter().enumerate() {
+            let fh = format_ident!("pen{}_h", j);
+            let na = pf.args.len();
+            let nh = na * (na + 1) / 2;
+            body.extend(quote!(self.#fh[k] = ::mpc_runtime::__private::clip_psd::<T, #na, #nh>(&self.#fh[k]);));
+        }
+        Some(quote! {
+            fn gauss_newton(&mut self) {
                 for k in 0..#np {
-                    x = #name::step(&x, &moves[k.min(#last_move)], &p);
-                    states[k] = x;
-                    let obs = #name::observed(&x, &p);
-                    #stage_cost
-                    if k + 1 == #np {
-                        #terminal_cost
-                    }
-                    #penalty_cost
+                    #body
                 }
-                #move_cost
-                (cost, states)
             }
+        })
+    }
 
-            /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
-            /// where the objective is differentiable (a soft bound exactly at its limit takes
-            /// the side without its slack), by the adjoint: one pass simulating `moves` with
-            /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
-            /// gradient back. Overwrites the controller's linearisation (not its moves).
-            #[allow(clippy::all, unused_variables, unused_mut)]
-            pub fn objective_gradient(&mut self, state: &#state<T>, moves: &[[T; #nu]; #nc], reference: &#reference<T>, params: &#params<T>) -> Result<[T; #nuc], #rt::mpc::SolveError> {
-                Self::check(state, reference, params)?;
-                self.value_and_gradient(state, moves, reference, params).map(|(_, g)| g)
+    /// The QP's bounds: the input box, within the increment limits from the previous input
+    /// for the first move; the increment rows' limits; the soft rows' limits less the
+    /// condensed offsets.
+    fn bounds(&self) -> TokenStream {
+        let (layout, x) = (self.layout, self.x);
+        let (nu, nc, np, n, m) = (x.nu, x.nc, x.np, x.n, x.m);
+        let (reference, params) = (&x.reference, &x.params);
+        let real = quote!(::mpc_runtime::Real);
+        let (lo, hi) = per_input(&layout.input_bounds, nu);
+        let mut body = quote! {
+            let lo: [T; #nu] = #lo;
+            let hi: [T; #nu] = #hi;
+            for j in 0..#nc {
+                for i in 0..#nu {
+                    qp.lb[j * #nu + i] = lo[i];
+                    qp.ub[j * #nu + i] = hi[i];
+                }
             }
+        };
+        let (nsoft, nrate) = (layout.slacks(), layout.rate.len());
+        for (t, (i, lo, hi)) in layout.rate.iter().enumerate() {
+            if let Some(lo) = limit_expr(lo) {
+                body.extend(quote! {
+                    qp.lb[#i] = #real::max(qp.lb[#i], uprev[#i] + #lo);
+                    for j in 1..#nc { qp.lba[#nsoft + (j - 1) * #nrate + #t] = #lo; }
+                });
+            }
+            if let Some(hi) = limit_expr(hi) {
+                body.extend(quote! {
+                    qp.ub[#i] = #real::min(qp.ub[#i], uprev[#i] + #hi);
+                    for j in 1..#nc { qp.uba[#nsoft + (j - 1) * #nrate + #t] = #hi; }
+                });
+            }
+        }
+        for (s, side) in layout.soft.iter().enumerate() {
+            let base = s * np;
+            let Some(limit) = limit_expr(&side.limit) else {
+                continue;
+            };
+            let set = if side.upper {
+                quote!(qp.uba[r] = #limit - self.offset[r];)
+            } else {
+                quote!(qp.lba[r] = #limit - self.offset[r];)
+            };
+            body.extend(quote! {
+                for k in 0..#np {
+                    let r = #base + k;
+                    #set
+                }
+            });
+        }
+        quote! {
+            fn bounds(&self, qp: &mut ::mpc_runtime::qp::QpProblem<T, #n, #m>, reference: &#reference<T>, params: &#params<T>) {
+                let p = params.scalars();
+                let uprev = reference.previous_input.to_array();
+                #body
+            }
+        }
+    }
 
-            /// [`Self::objective`] and [`Self::objective_gradient`] in one pass (the
-            /// arguments checked by the caller).
-            #[allow(clippy::all, unused_variables, unused_mut)]
-            fn value_and_gradient(&mut self, state: &#state<T>, moves: &[[T; #nu]; #nc], reference: &#reference<T>, params: &#params<T>) -> Result<(T, [T; #nuc]), #rt::mpc::SolveError> {
+    /// Per input, the limits of its increments between moves.
+    fn increment_limits(&self) -> TokenStream {
+        let x = self.x;
+        let (nu, params) = (x.nu, &x.params);
+        let (lo, hi) = per_input(&self.layout.rate, nu);
+        quote! {
+            fn increment_limits(params: &#params<T>) -> [(T, T); #nu] {
+                let p = params.scalars();
+                let (lo, hi): ([T; #nu], [T; #nu]) = (#lo, #hi);
+                ::core::array::from_fn(|i| (lo[i], hi[i]))
+            }
+        }
+    }
+
+    /// The objective's gradient by the adjoint: a forward pass storing the Jacobians, then
+    /// `lambda = d cost / d x_{k+1}` swept back (`lambda_k = A_k' lambda_{k+1}` plus stage
+    /// k's cost gradient), each stage's `B_k' lambda` added to the move it applies.
+    fn gradient(&self) -> TokenStream {
+        let (model, f, x) = (self.model, self.f, self.x);
+        let (name, args, moves_ty) = (&x.name, x.arguments(), x.moves());
+        let (ns, nu, nc, np, nuc) = (x.ns, x.nu, x.nc, x.np, x.nuc);
+        let no = self.layout.observed.len();
+        let last = nc - 1;
+        let real = quote!(::mpc_runtime::Real);
+        let zero = quote!(<T as #real>::ZERO);
+        let entry_expr = |e: &Entry, place: &dyn Fn(usize) -> TokenStream| match *e {
+            Entry::Constant(v) => constant(&quote!(T), v),
+            Entry::Variable(i) => place(i),
+        };
+        let jac_at = |i: usize| quote!(self.jac[k][#i]);
+        let obs_jac_at = |i: usize| quote!(self.obs_jac[k][#i]);
+        let a_rows = (0..ns).map(|i| {
+            let row = (0..ns).map(|j| entry_expr(&f.jacobian.0[i * ns + j], &jac_at));
+            quote!([ #( #row ),* ])
+        });
+        let b_rows = (0..ns).map(|i| {
+            let row = (0..nu).map(|j| entry_expr(&f.jacobian.0[ns * ns + i * nu + j], &jac_at));
+            quote!([ #( #row ),* ])
+        });
+        let c_rows = (0..no).map(|o| {
+            let row = (0..ns).map(|i| entry_expr(&f.observe_jacobian.0[o * ns + i], &obs_jac_at));
+            quote!([ #( #row ),* ])
+        });
+        let mut forward = TokenStream::new();
+        let mut backward = TokenStream::new();
+        for (j, pf) in f.penalties.iter().enumerate() {
+            let fg = format_ident!("pen{}_g", j);
+            let gname = format_ident!("penalty{}_gradient", j);
+            let na = pf.args.len();
+            let entries = penalty_entries(model, pf);
+            forward.extend(quote! {
+                let mut g = [#zero; #na];
+                for e in #entries {
+                    let (value, grad) = #name::#gname(&next, &p, &e);
+                    cost += value;
+                    for i in 0..#na { g[i] += grad[i]; }
+                }
+                finite_model = finite_model & finite(&g);
+                self.#fg[k] = g;
+            });
+            let args = &pf.args;
+            backward.extend(quote! {
+                for (i, s) in [ #( #args ),* ].iter().enumerate() {
+                    lambda[*s] += self.#fg[k][i];
+                }
+            });
+        }
+        let costs = self.costs;
+        let (stage, stage_derivative, moves, moves_gradient) =
+            (&costs.stage, &costs.stage_derivative, &costs.moves, &costs.moves_gradient);
+        let terminal = Costs::at_terminal(&costs.terminal, np);
+        let terminal_derivative = Costs::at_terminal(&costs.terminal_derivative, np);
+        quote! {
+            fn value_and_gradient(&mut self, moves: &#moves_ty, #args) -> Result<(T, #moves_ty), ::mpc_runtime::mpc::SolveError> {
                 let finite = |v: &[T]| v.iter().fold(true, |ok, x| ok & #real::is_finite(*x));
                 let p = params.scalars();
                 let uref = reference.input.to_array();
@@ -1432,40 +1384,36 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 let mut finite_model = true;
                 self.xbar[0] = state.to_array();
                 for k in 0..#np {
-                    let (next, jac) = #name::linearize(&self.xbar[k], &moves[k.min(#last_move)], &p);
+                    let (next, jac) = #name::linearize(&self.xbar[k], &moves[k.min(#last)], &p);
                     self.jac[k] = jac;
                     let (obs, obs_jac) = #name::observe(&next, &p);
-                    #stage_cost
-                    if k + 1 == #np {
-                        #terminal_cost
-                    }
+                    #stage
+                    #terminal
                     finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs) & finite(&obs_jac);
                     self.obs[k] = obs;
                     self.obs_jac[k] = obs_jac;
-                    #adjoint_penalty_stage
+                    #forward
                     self.xbar[k + 1] = next;
                 }
                 if !finite_model {
-                    return Err(#rt::mpc::SolveError::ModelNonFinite);
+                    return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
                 }
                 let mut grad = [#zero; #nuc];
                 let mut lambda = [#zero; #ns];
                 for k in (0..#np).rev() {
                     let obs = &self.obs[k];
                     let mut dy = [#zero; #no];
-                    #adjoint_cost
-                    if k + 1 == #np {
-                        #terminal_grad
-                    }
+                    #stage_derivative
+                    #terminal_derivative
                     let c: [[T; #ns]; #no] = [ #( #c_rows ),* ];
                     for o in 0..#no {
                         for i in 0..#ns {
                             lambda[i] += dy[o] * c[o][i];
                         }
                     }
-                    #adjoint_penalties
+                    #backward
                     let b: [[T; #nu]; #ns] = [ #( #b_rows ),* ];
-                    let m = k.min(#last_move);
+                    let m = k.min(#last);
                     for i in 0..#nu {
                         for r in 0..#ns {
                             grad[m * #nu + i] += b[r][i] * lambda[r];
@@ -1480,183 +1428,220 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                         s
                     });
                 }
-                #move_gradient
-                #move_cost
+                #moves_gradient
+                #moves
                 if !finite(&grad) {
-                    return Err(#rt::mpc::SolveError::ModelNonFinite);
+                    return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
                 }
-                Ok((cost, grad))
+                Ok((cost, ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * #nu + i]))))
+            }
+        }
+    }
+
+    /// The objective of `moves` from `state` with the model simulated, the soft bounds'
+    /// slacks at their smallest (the violations) and the penalties summed over their
+    /// arrays' entries, and the states it simulated (inlined, so that the objective alone
+    /// stores none).
+    fn predict(&self) -> TokenStream {
+        let (model, f, x) = (self.model, self.f, self.x);
+        let (name, args, moves_ty) = (&x.name, x.arguments(), x.moves());
+        let (ns, np, last) = (x.ns, x.np, x.nc - 1);
+        let zero = quote!(<T as ::mpc_runtime::Real>::ZERO);
+        let penalties: TokenStream = f
+            .penalties
+            .iter()
+            .enumerate()
+            .map(|(j, pf)| {
+                let vname = format_ident!("penalty{}_value", j);
+                let entries = penalty_entries(model, pf);
+                quote! {
+                    for e in #entries {
+                        cost += #name::#vname(&x, &p, &e);
+                    }
+                }
+            })
+            .collect();
+        let (stage, moves) = (&self.costs.stage, &self.costs.moves);
+        let terminal = Costs::at_terminal(&self.costs.terminal, np);
+        quote! {
+            #[inline(always)]
+            fn predict(moves: &#moves_ty, #args) -> (T, [[T; #ns]; #np]) {
+                let p = params.scalars();
+                let uref = reference.input.to_array();
+                let uprev = reference.previous_input.to_array();
+                let mut cost = #zero;
+                let mut x = state.to_array();
+                let mut states = [[#zero; #ns]; #np];
+                for k in 0..#np {
+                    x = #name::step(&x, &moves[k.min(#last)], &p);
+                    states[k] = x;
+                    let obs = #name::observed(&x, &p);
+                    #stage
+                    #terminal
+                    #penalties
+                }
+                #moves
+                (cost, states)
+            }
+        }
+    }
+}
+
+/// The controller's methods: each hands its work to the runtime's driver or to the
+/// kernels.
+fn controller_methods(model: &Model, layout: &Layout, x: &Names, unroll: bool) -> TokenStream {
+    let (name, kernels, kernels_trait) = (&x.name, &x.kernels, &x.kernels_trait);
+    let (state, input, params, reference, step) = (&x.state, &x.input, &x.params, &x.reference, &x.step);
+    let (nu, nc, nuc, n, m) = (x.nu, x.nc, x.nuc, x.n, x.m);
+    let args = x.arguments();
+    let warm_start = super::warm_start(model);
+    let solve_call = match model.mode {
+        Mode::Sqp { max_iter, tol } => quote! {
+            self.solver.solve_sqp(
+                &::mpc_runtime::__private::SqpSettings { max_iter: #max_iter, tol: #tol, warm_start: #warm_start },
+                state, reference, params,
+            )
+        },
+        _ => quote!(self.solver.solve_once(#warm_start, state, reference, params)),
+    };
+    let docs = Docs::new(model, layout, unroll);
+    let (solve_doc, start_doc, set_moves_doc) = (&docs.solve, &docs.start, &docs.set_moves);
+    quote! {
+        impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> #name<T> {
+            /// Forgets the previous solution: the next solve starts cold, from zero moves.
+            pub fn reset(&mut self) {
+                self.solver.reset();
+            }
+
+            /// The moves of the last successful solve.
+            pub fn moves(&self) -> [#input<T>; #nc] {
+                self.solver.moves().map(#input::from_array)
+            }
+
+            #[doc = #start_doc]
+            pub fn start_moves(&self) -> [#input<T>; #nc] {
+                self.solver.start_moves().map(#input::from_array)
+            }
+
+            #[doc = #set_moves_doc]
+            pub fn set_moves(&mut self, moves: &[#input<T>; #nc]) {
+                self.solver.set_start(moves.map(|m| m.to_array()));
+            }
+
+            /// The QP of the last linearisation (the tests compare it with the witness's); after
+            /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+            pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, #n, #m> {
+                self.solver.qp()
+            }
+
+            /// The QP a solve would build at `moves`: the model linearised and condensed along
+            /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+            /// at the iterate before its answer when it stopped on the gradient alone).
+            /// Changes the linearisation, not the moves or the warm start.
+            pub fn qp_at(&mut self, state: &#state<T>, moves: &[[T; #nu]; #nc], reference: &#reference<T>, params: &#params<T>) -> Result<&::mpc_runtime::qp::QpProblem<T, #n, #m>, ::mpc_runtime::mpc::SolveError> {
+                self.solver.qp_at(moves, state, reference, params)
+            }
+
+            /// The objective of `moves` from `state`: the cost of the declared problem with
+            /// the model simulated, the soft bounds' slacks at their smallest (the
+            /// violations), and the penalties summed over their arrays' entries.
+            pub fn objective(state: &#state<T>, moves: &[[T; #nu]; #nc], reference: &#reference<T>, params: &#params<T>) -> T {
+                <#kernels<T> as #kernels_trait>::predict(moves, state, reference, params).0
+            }
+
+            /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+            /// where the objective is differentiable (a soft bound exactly at its limit takes
+            /// the side without its slack), by the adjoint: one pass simulating `moves` with
+            /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+            /// gradient back. Overwrites the controller's linearisation (not its moves).
+            pub fn objective_gradient(&mut self, state: &#state<T>, moves: &[[T; #nu]; #nc], reference: &#reference<T>, params: &#params<T>) -> Result<[T; #nuc], ::mpc_runtime::mpc::SolveError> {
+                <#kernels<T> as #kernels_trait>::check(state, reference, params)?;
+                let (_, grad) = <#kernels<T> as #kernels_trait>::value_and_gradient(&mut self.solver.kernels, moves, state, reference, params)?;
+                Ok(::core::array::from_fn(|c| grad[c / #nu][c % #nu]))
             }
 
             #[doc = #solve_doc]
-            #[allow(clippy::all, unused_variables, unused_mut)]
-            pub fn solve(
-                &mut self,
-                state: &#state<T>,
-                reference: &#reference<T>,
-                params: &#params<T>,
-            ) -> Result<#step<T>, #rt::mpc::SolveError> {
-                use #rt::mpc::SolveError;
-                Self::check(state, reference, params)?;
-                // The warm start a failed step puts back.
-                let warm = self.solver.warm_start();
-                self.ubar.copy_from_slice(self.start.as_flattened());
-                let mut merit = self.linearize_at(state, reference, params)?;
-                // The model's operations of this solve, pass by pass.
-                let mut operations = #name::GENERATED_OPERATIONS;
-                let to_moves = |u: &[T; #nuc]| -> [[T; #nu]; #nc] {
-                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| u[j * #nu + i]))
-                };
-                let mut iterations = 0;
-                let mut qp_iterations = 0;
-                let mut qp_operations = 0;
-                let mut step_length = <T as #real>::ONE;
-                let mut max_row_violation = #zero;
-                let mut kkt = #inf;
-                let mut converged = false;
-                #reuse_declare
-                loop {
-                    if #line_search && iterations > 0 #reuse_checked {
-                        let z0 = self.nominal_point();
-                        kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                        if kkt <= #tol {
-                            converged = true;
-                            break;
-                        }
-                    }
-                    if iterations == #max_iter {
-                        break;
-                    }
-                    let solution = *#qp_solve;
-                    qp_operations += self.solver.operations();
-                    qp_iterations += solution.iterations;
-                    if let Some(e) = SolveError::from_qp(solution.status) {
-                        if iterations == 0 {
-                            return Err(e);
-                        }
-                        break;
-                    }
-                    let qp_converged = solution.status == #rt::qp::QpStatus::Solved;
-                    max_row_violation = solution.max_row_violation;
-                    self.z = solution.z;
-                    self.y_bounds = solution.y_bounds;
-                    self.y_rows = solution.y_rows;
-                    let qp_objective = solution.objective;
-                    iterations += 1;
-                    if !#line_search {
-                        // One iteration: the QP's answer, and the KKT residual of the point
-                        // it was linearised at.
-                        let z0 = self.nominal_point();
-                        kkt = self.kkt_residual(&z0, &self.y_bounds, &self.y_rows);
-                        for c in 0..#nuc {
-                            self.ubar[c] = self.z[c];
-                        }
-                        converged = qp_converged;
-                        break;
-                    }
-                    // Backtracking on the objective along the QP's step; the QP's predicted
-                    // decrease (its model at the current point is the objective there).
-                    let z0 = self.nominal_point();
-                    let predicted = self.qp.objective(&z0) - qp_objective;
-                    let small = T::from_f64(1e-12) * (<T as #real>::ONE + #real::abs(merit));
-                    let start = self.ubar;
-                    let enough = |trial_merit: T, alpha: T| {
-                        trial_merit <= merit - T::from_f64(1e-4) * alpha * predicted || predicted <= small
-                    };
-                    #gradient_first
-                    // The full step is linearised at once: its objective comes with the
-                    // linearisation, which the next iteration needs when the step is taken
-                    // (the common case).
-                    let mut alpha = <T as #real>::ONE;
-                    let mut trial: [T; #nuc] = ::core::array::from_fn(|c| self.z[c]);
-                    self.ubar = trial;
-                    let full = self.linearize_at(state, reference, params);
-                    operations += #name::GENERATED_OPERATIONS;
-                    let mut trial_merit = full.unwrap_or(#inf);
-                    let mut linearised = full.is_ok();
-                    if !enough(trial_merit, alpha) {
-                        // Backtracking on the objective alone, 29 halvings at most.
-                        linearised = false;
-                        for _ in 1..30 {
-                            alpha = alpha * T::from_f64(0.5);
-                            for c in 0..#nuc {
-                                trial[c] = start[c] + alpha * (self.z[c] - start[c]);
-                            }
-                            trial_merit = Self::objective(state, &to_moves(&trial), reference, params);
-                            operations += #name::OBJECTIVE_OPERATIONS;
-                            if enough(trial_merit, alpha) {
-                                break;
-                            }
-                        }
-                    }
-                    step_length = alpha;
-                    self.ubar = trial;
-                    merit = trial_merit;
-                    if !linearised {
-                        operations += #name::GENERATED_OPERATIONS;
-                        if self.linearize_at(state, reference, params).is_err() {
-                            // The point's linearisation is lost: report it, and leave the
-                            // controller as it was before this step.
-                            self.solver.restore_warm_start(&warm);
-                            return Err(SolveError::ModelNonFinite);
-                        }
-                    }
-                    #reuse_reset
-                }
-                // Onto the hard bounds, which the QP holds to its tolerance (and an answer at
-                // its iteration cap may miss in its rows): so that every input is within its
-                // box and every increment within its limits exactly, move by move.
-                let mut bound_projection = #zero;
-                {
-                    let p = params.scalars();
-                    for j in 0..#nc {
-                        for i in 0..#nu {
-                            let v = j * #nu + i;
-                            let (mut lo, mut hi) = (self.qp.lb[v], self.qp.ub[v]);
-                            #increment_window
-                            self.moves[j][i] = #real::min(#real::max(self.ubar[v], lo), hi);
-                            bound_projection = #real::max(bound_projection, #real::abs(self.moves[j][i] - self.ubar[v]));
-                        }
-                    }
-                }
-                // The linearisation's trajectory and objective are the answer's, unless the
-                // projection moved it.
-                let projected = bound_projection != #zero || !#line_search;
-                let mut states: [#state<T>; #np] = ::core::array::from_fn(|k| #state::from_array(self.xbar[k + 1]));
-                let mut objective = merit;
-                if projected {
-                    operations += #name::OBJECTIVE_OPERATIONS;
-                    let (value, predicted) = Self::predict(state, &self.moves, reference, params);
-                    objective = value;
-                    states = predicted.map(#state::from_array);
-                }
-                let slacks: [T; #nsoft] = if #line_search {
-                    let z0 = self.nominal_point();
-                    ::core::array::from_fn(|s| z0[#nuc + s])
-                } else {
-                    ::core::array::from_fn(|s| self.z[#nuc + s])
-                };
-                self.start = self.moves;
-                #warm_start.apply(&mut self.start);
-                let status = if converged { #rt::mpc::Status::Converged } else { #rt::mpc::Status::MaxIterations };
-                Ok(#step {
-                    input: #input::from_array(self.moves[0]),
-                    moves: self.moves.map(#input::from_array),
-                    states,
-                    slacks,
-                    objective,
-                    iterations,
-                    qp_iterations,
-                    kkt_residual: kkt,
-                    step_length,
-                    status,
-                    max_row_violation,
-                    bound_projection,
-                    operations: operations + qp_operations,
-                })
+            pub fn solve(&mut self, #args) -> Result<#step<T>, ::mpc_runtime::mpc::SolveError> {
+                #solve_call.map(::mpc_runtime::__private::step)
             }
         }
-    };
+    }
+}
+
+/// The controller's method docs, which say what its mode does.
+struct Docs {
+    solve: String,
+    start: String,
+    set_moves: String,
+}
+
+impl Docs {
+    fn new(model: &Model, layout: &Layout, unroll: bool) -> Docs {
+        let (nominal, taken) = match model.warm_start {
+            WarmStart::Shift => (
+                "the previous moves shifted by one stage",
+                "shifted by one stage",
+            ),
+            WarmStart::Previous => ("the previous moves as they were", "as they were"),
+        };
+        let (start, set_moves) = if model.mode == Mode::Qp {
+            (
+                "The moves the next solve would start from (a linear model's solve does not use \
+                 them): the last answer's, or what [`Self::set_moves`] set."
+                    .to_string(),
+                "Sets the moves the next solve starts from (a linear model's solve does not use \
+                 them)."
+                    .to_string(),
+            )
+        } else {
+            (
+                format!(
+                    "The moves the next solve starts from: the last answer's moves {taken}, or \
+                     exactly what [`Self::set_moves`] set since."
+                ),
+                "Sets exactly the moves the next solve starts from (its nominal moves: the \
+                 linearisation point, or the SQP's first iterate)."
+                    .to_string(),
+            )
+        };
+        let how = match model.mode {
+            Mode::Qp => "solves the QP of the linear model exactly".to_string(),
+            Mode::Ltv | Mode::Rti => format!(
+                "linearises the model along the trajectory simulated under {nominal}, condenses and solves one QP, and takes its answer (one real-time iteration)"
+            ),
+            Mode::Sqp { max_iter, .. } => format!(
+                "runs up to {max_iter} SQP iterations from {nominal}: each linearises along the current moves ({}), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance",
+                if layout.exact_hessian {
+                    "the exact Hessian of the objective in the moves, the model's curvature carried by second-order sensitivities, its eigenvalues floored so the QP stays convex"
+                } else {
+                    "Gauss-Newton Hessian for the squares, clipped Hessians for the penalties"
+                }
+            ),
+        };
+        let loop_note = if unroll {
+            "unrolled"
+        } else {
+            "looped over the stages"
+        };
+        Docs {
+            solve: format!(
+                "Solves one step: {how}. The condensing is {loop_note}; each QP starts warm from \
+                 the previous working set. Allocates nothing and never panics: an unusable \
+                 argument or outcome is an `Err`, and leaves the controller as it was."
+            ),
+            start,
+            set_moves,
+        }
+    }
+}
+
+/// `impl Controller`: the controller on flat slices.
+fn flat_impl(model: &Model, layout: &Layout, f: &ModelFunctions, x: &Names) -> TokenStream {
+    let rt = quote!(::mpc_runtime);
+    let real = quote!(::mpc_runtime::Real);
+    let name = &x.name;
+    let (state, input, params, reference) = (&x.state, &x.input, &x.params, &x.reference);
+    let (ns, nu, np, nuc, n) = (x.ns, x.nu, x.np, x.nuc, x.n);
     let nr = layout.reference.len();
     let track_len = np * nr;
     let array_list: Vec<(syn::Ident, usize)> = model
@@ -1746,7 +1731,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
                 if moves.len() != #nuc {
                     return Err(#rt::mpc::SolveError::Dimensions);
                 }
-                self.start = ::core::array::from_fn(|j| ::core::array::from_fn(|i| moves[j * #nu + i]));
+                self.solver.set_start(::core::array::from_fn(|j| ::core::array::from_fn(|i| moves[j * #nu + i])));
                 Ok(())
             }
 
@@ -1755,6 +1740,5 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
             }
         }
     };
-    let items = quote!(#items #flat);
-    Ok(Solver { fields, items })
+    flat
 }

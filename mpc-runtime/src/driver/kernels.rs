@@ -1,0 +1,184 @@
+//! What an expansion provides for its problem ([`Kernels`]), and the QP solvers the driver
+//! runs on the condensed QP ([`QpBackend`]).
+
+use crate::mpc::SolveError;
+use crate::qp::{ActiveSet, DenseQpSolver, QpFactor, QpProblem, QpSolution, SoftQpSolver};
+use crate::qp::{SoftWarmStart, Start};
+use crate::real::Real;
+
+/// The problem-specific half of a controller, emitted by `mpc!`: the model simulated and
+/// linearised along given moves, the condensing of that linearisation into the QP, the
+/// QP's bounds, the objective and its gradient. Moves are `NC` moves of `NU` inputs; the
+/// condensed QP has `N` variables (the moves, then the slacks) and `M` rows (the soft rows,
+/// then the increment rows). The kernels keep their own workspace (the trajectory, the
+/// Jacobians, the condensing's sums) inside the controller.
+pub trait Kernels<T: Real, const NU: usize, const NC: usize, const N: usize, const M: usize> {
+    /// The measured state.
+    type State;
+    /// The reference window, the input reference and the previous input.
+    type Reference;
+    /// The run-time parameters.
+    type Params;
+    /// The predicted states `x_1 .. x_Np`.
+    type States: Copy;
+
+    /// Arithmetic operations of one linearisation and condensing, counted in the macro.
+    const LINEARIZATION_OPERATIONS: usize;
+    /// Arithmetic operations of one objective with its adjoint gradient.
+    const GRADIENT_OPERATIONS: usize;
+    /// Arithmetic operations of one objective.
+    const OBJECTIVE_OPERATIONS: usize;
+    /// Whether [`Kernels::condense`] gives the exact Hessian of the objective, which may be
+    /// indefinite, rather than a Gauss-Newton one, which is not.
+    const EXACT_HESSIAN: bool = false;
+
+    /// Sets what never changes in the QP (slack weights and bounds, increment rows, the
+    /// constant parts of the condensing).
+    fn init(&mut self, qp: &mut QpProblem<T, N, M>);
+
+    /// `Err(NonFinite(..))` for a non-finite argument.
+    fn check(
+        state: &Self::State,
+        reference: &Self::Reference,
+        params: &Self::Params,
+    ) -> Result<(), SolveError>;
+
+    /// Simulates and linearises the model along `moves` from `state`, keeping what the
+    /// condensing needs; returns the objective of `moves`. `Err(ModelNonFinite)` when a
+    /// value along the way is not finite.
+    fn linearize(
+        &mut self,
+        moves: &[[T; NU]; NC],
+        state: &Self::State,
+        reference: &Self::Reference,
+        params: &Self::Params,
+    ) -> Result<T, SolveError>;
+
+    /// Condenses the last linearisation: the Hessian's move block, the objective's gradient
+    /// at `moves` in `g`'s move part, and the soft rows (their coefficients and offsets).
+    fn condense(
+        &mut self,
+        qp: &mut QpProblem<T, N, M>,
+        moves: &[[T; NU]; NC],
+        reference: &Self::Reference,
+    );
+
+    /// With the exact Hessian: replaces the last linearisation's curvature by its
+    /// Gauss-Newton part (the model's second derivatives dropped, the penalties' Hessians
+    /// clipped to their semidefinite parts), for a block [`Kernels::condense`] found
+    /// indefinite.
+    fn gauss_newton(&mut self) {}
+
+    /// Sets the QP's bounds: the input box (within the increment limits of the first move),
+    /// the increment rows' limits and the soft rows' limits against the condensed offsets.
+    fn bounds(
+        &self,
+        qp: &mut QpProblem<T, N, M>,
+        reference: &Self::Reference,
+        params: &Self::Params,
+    );
+
+    /// Per input, the limits on its increment between consecutive moves (infinite where
+    /// there are none).
+    fn increment_limits(params: &Self::Params) -> [(T, T); NU];
+
+    /// The constant factor of a constant Hessian (a linear model), if any.
+    fn factor(&self) -> Option<&QpFactor<T, N>> {
+        None
+    }
+
+    /// The objective of `moves` and its gradient in them, by the adjoint.
+    fn value_and_gradient(
+        &mut self,
+        moves: &[[T; NU]; NC],
+        state: &Self::State,
+        reference: &Self::Reference,
+        params: &Self::Params,
+    ) -> Result<(T, [[T; NU]; NC]), SolveError>;
+
+    /// The objective of `moves` and the states it simulated.
+    fn predict(
+        moves: &[[T; NU]; NC],
+        state: &Self::State,
+        reference: &Self::Reference,
+        params: &Self::Params,
+    ) -> (T, Self::States);
+
+    /// The states of the last linearisation.
+    fn states(&self) -> Self::States;
+}
+
+/// A dense QP solver as the driver uses it: solve from the previous working set (with a
+/// factor of the Hessian, when one is given), count, keep and put back the working set.
+pub trait QpBackend<T, const N: usize, const M: usize>: Default {
+    /// The working sets a failed step puts back.
+    type WorkingSet: Copy;
+    /// Solves `qp` from the previous working set.
+    fn solve_qp(
+        &mut self,
+        qp: &QpProblem<T, N, M>,
+        factor: Option<&QpFactor<T, N>>,
+    ) -> &QpSolution<T, N, M>;
+    /// The estimated arithmetic of the last solve.
+    fn qp_operations(&self) -> usize;
+    /// The working sets the next solve starts from.
+    fn working_set(&self) -> Self::WorkingSet;
+    /// Puts back working sets taken with [`QpBackend::working_set`].
+    fn restore_working_set(&mut self, set: &Self::WorkingSet);
+    /// Forgets the working sets.
+    fn forget(&mut self);
+}
+
+impl<T: Real, const N: usize, const M: usize> QpBackend<T, N, M> for DenseQpSolver<T, N, M> {
+    type WorkingSet = ActiveSet<N, M>;
+    fn solve_qp(
+        &mut self,
+        qp: &QpProblem<T, N, M>,
+        factor: Option<&QpFactor<T, N>>,
+    ) -> &QpSolution<T, N, M> {
+        match factor {
+            Some(f) => self.solve_factored(qp, f, Start::Previous),
+            None => self.solve(qp, Start::Previous),
+        }
+    }
+    fn qp_operations(&self) -> usize {
+        self.operations()
+    }
+    fn working_set(&self) -> Self::WorkingSet {
+        self.warm_start()
+    }
+    fn restore_working_set(&mut self, set: &Self::WorkingSet) {
+        self.restore_warm_start(set);
+    }
+    fn forget(&mut self) {
+        self.reset();
+    }
+}
+
+impl<T: Real, const N: usize, const K: usize, const M: usize> QpBackend<T, N, M>
+    for SoftQpSolver<T, N, K, M>
+{
+    type WorkingSet = SoftWarmStart<N, K, M>;
+    fn solve_qp(
+        &mut self,
+        qp: &QpProblem<T, N, M>,
+        factor: Option<&QpFactor<T, N>>,
+    ) -> &QpSolution<T, N, M> {
+        match factor {
+            Some(f) => self.solve_factored(qp, f, Start::Previous),
+            None => self.solve(qp, Start::Previous),
+        }
+    }
+    fn qp_operations(&self) -> usize {
+        self.operations()
+    }
+    fn working_set(&self) -> Self::WorkingSet {
+        self.warm_start()
+    }
+    fn restore_working_set(&mut self, set: &Self::WorkingSet) {
+        self.restore_warm_start(set);
+    }
+    fn forget(&mut self) {
+        self.reset();
+    }
+}

@@ -1,0 +1,240 @@
+//! The algorithms every controller shares, written once over the [`Kernels`] an expansion
+//! emits for its problem: one QP at the linearisation of the warm start (modes `qp`, `ltv`,
+//! `rti`: [`Solver::solve_once`]) and the SQP with its line search, stopping test,
+//! gradient-first check and Gauss-Newton fallback ([`Solver::solve_sqp`]); the warm start,
+//! the KKT residual, the projection onto the hard bounds and the answer ([`step`]).
+//!
+//! Sizes are const generic parameters named by the expansion: `NU` inputs, `NC` moves,
+//! `NUC = NU * NC` move variables, and the condensed QP's `N` variables and `M` rows.
+
+mod answer;
+mod kernels;
+mod once;
+mod sqp;
+
+pub use answer::{Report, step};
+pub use kernels::{Kernels, QpBackend};
+pub use sqp::SqpSettings;
+
+use crate::mpc::{SolveError, WarmStart};
+use crate::qp::QpProblem;
+use crate::real::Real;
+
+/// A controller's solver: its kernels `K`, the condensed QP and its solver `Q`, the moves
+/// and the QP's last answer. It lives inside the controller, so a solve allocates nothing.
+#[derive(Clone, Debug)]
+pub struct Solver<
+    T,
+    K,
+    Q,
+    const NU: usize,
+    const NC: usize,
+    const NUC: usize,
+    const N: usize,
+    const M: usize,
+> {
+    /// The problem's kernels and their workspace.
+    pub kernels: K,
+    qp: QpProblem<T, N, M>,
+    backend: Q,
+    /// The moves of the last successful solve.
+    moves: [[T; NU]; NC],
+    /// The moves the next solve starts from.
+    start: [[T; NU]; NC],
+    /// The moves the current QP is linearised at.
+    ubar: [[T; NU]; NC],
+    z: [T; N],
+    y_bounds: [T; N],
+    y_rows: [T; M],
+}
+
+impl<T, K, Q, const NU: usize, const NC: usize, const NUC: usize, const N: usize, const M: usize>
+    Solver<T, K, Q, NU, NC, NUC, N, M>
+where
+    T: Real,
+    K: Kernels<T, NU, NC, N, M>,
+    Q: QpBackend<T, N, M>,
+{
+    const SIZES: () = assert!(NUC == NU * NC && NUC <= N && NC >= 1);
+
+    /// The solver of `kernels`' problem, its constant QP entries set.
+    pub fn new(mut kernels: K) -> Self {
+        let () = Self::SIZES;
+        let mut qp = QpProblem::unconstrained();
+        kernels.init(&mut qp);
+        Self {
+            kernels,
+            qp,
+            backend: Q::default(),
+            moves: [[T::ZERO; NU]; NC],
+            start: [[T::ZERO; NU]; NC],
+            ubar: [[T::ZERO; NU]; NC],
+            z: [T::ZERO; N],
+            y_bounds: [T::ZERO; N],
+            y_rows: [T::ZERO; M],
+        }
+    }
+
+    /// The QP of the last linearisation; after an SQP step on a reused Hessian, that
+    /// Hessian with the gradient where it ended.
+    pub fn qp(&self) -> &QpProblem<T, N, M> {
+        &self.qp
+    }
+
+    /// The moves of the last successful solve.
+    pub fn moves(&self) -> &[[T; NU]; NC] {
+        &self.moves
+    }
+
+    /// The moves the next solve starts from.
+    pub fn start_moves(&self) -> &[[T; NU]; NC] {
+        &self.start
+    }
+
+    /// Sets exactly the moves the next solve starts from.
+    pub fn set_start(&mut self, moves: [[T; NU]; NC]) {
+        self.start = moves;
+    }
+
+    /// Forgets the previous solution: the next solve starts cold, from zero moves.
+    pub fn reset(&mut self) {
+        self.moves = [[T::ZERO; NU]; NC];
+        self.start = [[T::ZERO; NU]; NC];
+        self.backend.forget();
+    }
+
+    /// The QP a solve would build at `moves` (the model linearised and condensed along
+    /// them, in the moves themselves). Changes the linearisation, not the moves or the
+    /// warm start.
+    pub fn qp_at(
+        &mut self,
+        moves: &[[T; NU]; NC],
+        state: &K::State,
+        reference: &K::Reference,
+        params: &K::Params,
+    ) -> Result<&QpProblem<T, N, M>, SolveError> {
+        K::check(state, reference, params)?;
+        self.ubar = *moves;
+        self.linearize_at(state, reference, params)?;
+        Ok(&self.qp)
+    }
+
+    /// Linearises and condenses at `ubar` and sets the QP's bounds; returns the objective
+    /// of `ubar`. With the exact Hessian, a move block the condensing finds indefinite is
+    /// condensed again on the Gauss-Newton terms and floored: a floored indefinite block
+    /// gives steps the line search cuts to little progress.
+    fn linearize_at(
+        &mut self,
+        state: &K::State,
+        reference: &K::Reference,
+        params: &K::Params,
+    ) -> Result<T, SolveError> {
+        let cost = self.kernels.linearize(&self.ubar, state, reference, params)?;
+        self.kernels.condense(&mut self.qp, &self.ubar, reference);
+        if K::EXACT_HESSIAN && crate::psd::indefinite_block::<T, N, NUC>(&self.qp.h) {
+            self.kernels.gauss_newton();
+            self.kernels.condense(&mut self.qp, &self.ubar, reference);
+            // Only the Gauss-Newton terms can still have an eigenvalue below the floor.
+            crate::psd::convexify_block::<T, N, NUC>(&mut self.qp.h);
+        }
+        // The QP's linear term: the objective's gradient at ubar minus H ubar.
+        let ubar = self.ubar.as_flattened();
+        for a in 0..NUC {
+            let mut s = T::ZERO;
+            for b in 0..NUC {
+                s += self.qp.h[a][b] * ubar[b];
+            }
+            self.qp.g[a] -= s;
+        }
+        self.kernels.bounds(&mut self.qp, reference, params);
+        Ok(cost)
+    }
+
+    /// The QP's point for the moves `ubar`: the moves and the smallest slacks that hold the
+    /// soft rows (their violations).
+    fn nominal_point(&self) -> [T; N] {
+        let mut z = [T::ZERO; N];
+        z[..NUC].copy_from_slice(self.ubar.as_flattened());
+        for r in 0..N - NUC {
+            let mut v = T::ZERO;
+            for c in 0..NUC {
+                v += self.qp.a[r][c] * z[c];
+            }
+            let s = if self.qp.uba[r].is_finite() {
+                v - self.qp.uba[r]
+            } else {
+                self.qp.lba[r] - v
+            };
+            z[NUC + r] = s.max(T::ZERO);
+        }
+        z
+    }
+
+    /// The scaled KKT residual of the current linearisation's point `z` with the QP's last
+    /// multipliers (convention `Hz + g + y_b + A'y_r = 0`).
+    fn kkt_residual(&self, z: &[T; N]) -> T {
+        let hz = self.qp.hessian_times(z);
+        let grad: [T; N] = core::array::from_fn(|i| hz[i] + self.qp.g[i]);
+        self.kkt_residual_with(&grad, z)
+    }
+
+    /// The scaled KKT residual at `z` given the objective's gradient `grad` there:
+    /// stationarity and complementarity over `max(1, |grad|)`, and the violation of the
+    /// bounds and the increment rows (the soft rows hold by the slacks' choice). The QP
+    /// models the objective exactly to first order, so this is the problem's own residual.
+    fn kkt_residual_with(&self, grad: &[T; N], z: &[T; N]) -> T {
+        let (y_bounds, y_rows) = (&self.y_bounds, &self.y_rows);
+        let mut grad_norm = T::ONE;
+        let mut stat = T::ZERO;
+        let mut compl = T::ZERO;
+        let mut primal = T::ZERO;
+        let mut residual: [T; N] = core::array::from_fn(|i| grad[i] + y_bounds[i]);
+        self.qp.add_rows_transpose_times(y_rows, &mut residual);
+        for i in 0..N {
+            grad_norm = grad_norm.max(grad[i].abs());
+            stat = stat.max(residual[i].abs());
+            let (lb, ub, y) = (self.qp.lb[i], self.qp.ub[i], y_bounds[i]);
+            compl = compl.max(complementarity(y, z[i], lb, ub));
+            primal = primal.max((lb - z[i]).max(z[i] - ub));
+        }
+        let values = self.qp.rows_times(z);
+        for r in 0..M {
+            let (lo, hi, v) = (self.qp.lba[r], self.qp.uba[r], values[r]);
+            compl = compl.max(complementarity(y_rows[r], v, lo, hi));
+            if r >= N - NUC {
+                primal = primal.max((lo - v).max(v - hi));
+            }
+        }
+        (stat.max(compl) / grad_norm).max(primal)
+    }
+
+    /// Takes the moves the solve starts from and the working set a failed solve puts back.
+    fn begin(&mut self) -> Q::WorkingSet {
+        self.ubar = self.start;
+        self.backend.working_set()
+    }
+
+    /// `Err(error)`, the working set the solve started from put back.
+    fn fail<R>(&mut self, set: &Q::WorkingSet, error: SolveError) -> Result<R, SolveError> {
+        self.backend.restore_working_set(set);
+        Err(error)
+    }
+
+    /// The next solve's start from this one's answer.
+    fn keep_start(&mut self, warm_start: WarmStart) {
+        self.start = self.moves;
+        warm_start.apply(&mut self.start);
+    }
+}
+
+/// How far multiplier `y` of a bound `lo <= v <= hi` misses complementarity.
+#[inline]
+fn complementarity<T: Real>(y: T, v: T, lo: T, hi: T) -> T {
+    if y > T::ZERO && hi.is_finite() {
+        y * (hi - v).max(T::ZERO)
+    } else if y < T::ZERO && lo.is_finite() {
+        -y * (v - lo).max(T::ZERO)
+    } else {
+        T::ZERO
+    }
+}

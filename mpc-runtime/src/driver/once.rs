@@ -1,0 +1,53 @@
+//! One QP per call (modes `qp`, `ltv`, `rti`): the model linearised along the warm start,
+//! condensed, and the QP's answer taken whole (one real-time iteration).
+
+use super::answer::{Report, Run};
+use super::{Kernels, QpBackend, Solver};
+use crate::mpc::{SolveError, WarmStart};
+use crate::qp::QpStatus;
+use crate::real::Real;
+
+impl<T, K, Q, const NU: usize, const NC: usize, const NUC: usize, const N: usize, const M: usize>
+    Solver<T, K, Q, NU, NC, NUC, N, M>
+where
+    T: Real,
+    K: Kernels<T, NU, NC, N, M>,
+    Q: QpBackend<T, N, M>,
+{
+    /// Solves one step with one QP: linearised along the moves the solve starts from
+    /// (exact for a linear model), its answer taken whole; the KKT residual is that of the
+    /// linearisation point. The next start is the answer as `warm_start` takes it. An
+    /// unusable argument or outcome is an `Err` and leaves the solver as it was.
+    pub fn solve_once(
+        &mut self,
+        warm_start: WarmStart,
+        state: &K::State,
+        reference: &K::Reference,
+        params: &K::Params,
+    ) -> Result<Report<T, K::States, NU, NC, N>, SolveError> {
+        K::check(state, reference, params)?;
+        let set = self.begin();
+        let merit = match self.linearize_at(state, reference, params) {
+            Ok(merit) => merit,
+            Err(e) => return self.fail(&set, e),
+        };
+        let mut run = Run::new(merit, K::LINEARIZATION_OPERATIONS);
+        let solution = *self.backend.solve_qp(&self.qp, self.kernels.factor());
+        run.qp_operations = self.backend.qp_operations();
+        run.qp_iterations = solution.iterations;
+        if let Some(e) = SolveError::from_qp(solution.status) {
+            return self.fail(&set, e);
+        }
+        run.iterations = 1;
+        run.max_row_violation = solution.max_row_violation;
+        run.converged = solution.status == QpStatus::Solved;
+        self.z = solution.z;
+        self.y_bounds = solution.y_bounds;
+        self.y_rows = solution.y_rows;
+        run.kkt = self.kkt_residual(&self.nominal_point());
+        for (c, u) in self.ubar.as_flattened_mut().iter_mut().enumerate() {
+            *u = self.z[c];
+        }
+        Ok(self.answer(run, false, self.z, warm_start, state, reference, params))
+    }
+}

@@ -1,0 +1,242 @@
+//! Sequential quadratic programming in the moves (single shooting): each iteration solves
+//! the QP of the current linearisation and backtracks along its step on the objective
+//! (Armijo), until the scaled KKT residual is below the tolerance.
+
+use super::answer::{Report, Run};
+use super::{Kernels, QpBackend, Solver};
+use crate::mpc::{SolveError, WarmStart};
+use crate::qp::QpSolution;
+use crate::real::Real;
+
+/// The SQP's settings, from the spec's `solver sqp(..)`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SqpSettings {
+    /// Iteration cap (QPs solved).
+    pub max_iter: usize,
+    /// The scaled KKT tolerance.
+    pub tol: f64,
+    /// Where the next solve starts from this one's answer.
+    pub warm_start: WarmStart,
+}
+
+/// What the gradient-first check decided.
+enum Shortcut {
+    /// The step is not short, or its point not good enough: take the line search.
+    None,
+    /// The point is optimal.
+    Converged,
+    /// The point is taken and the next QP reuses this Hessian.
+    Reuse,
+}
+
+/// Armijo's sufficient decrease along a step whose QP predicted `predicted` from `merit`;
+/// full steps once the predicted decrease is at rounding.
+#[derive(Clone, Copy)]
+struct Decrease<T> {
+    merit: T,
+    predicted: T,
+    small: T,
+}
+
+impl<T: Real> Decrease<T> {
+    fn enough(&self, trial: T, alpha: T) -> bool {
+        trial <= self.merit - T::from_f64(1e-4) * alpha * self.predicted
+            || self.predicted <= self.small
+    }
+}
+
+impl<T, K, Q, const NU: usize, const NC: usize, const NUC: usize, const N: usize, const M: usize>
+    Solver<T, K, Q, NU, NC, NUC, N, M>
+where
+    T: Real,
+    K: Kernels<T, NU, NC, N, M>,
+    Q: QpBackend<T, N, M>,
+{
+    /// Solves one step by SQP from the moves the solve starts from: up to `max_iter` QPs,
+    /// each followed by a backtracking line search, until the scaled KKT residual is at most
+    /// `tol`. An unusable argument or outcome is an `Err` and leaves the solver as it was.
+    pub fn solve_sqp(
+        &mut self,
+        settings: &SqpSettings,
+        state: &K::State,
+        reference: &K::Reference,
+        params: &K::Params,
+    ) -> Result<Report<T, K::States, NU, NC, N>, SolveError> {
+        K::check(state, reference, params)?;
+        let set = self.begin();
+        let merit = match self.linearize_at(state, reference, params) {
+            Ok(merit) => merit,
+            Err(e) => return self.fail(&set, e),
+        };
+        let mut run = Run::new(merit, K::LINEARIZATION_OPERATIONS);
+        let tol = T::from_f64(settings.tol);
+        // Whether the QP's Hessian has already served a step since its linearisation: right
+        // after such a step the loop's own KKT check would repeat the one that sent it on.
+        let mut hessian_reused = false;
+        loop {
+            if run.iterations > 0 && !hessian_reused {
+                run.kkt = self.kkt_residual(&self.nominal_point());
+                if run.kkt <= tol {
+                    run.converged = true;
+                    break;
+                }
+            }
+            if run.iterations == settings.max_iter {
+                break;
+            }
+            let solution = *self.backend.solve_qp(&self.qp, self.kernels.factor());
+            run.qp_operations += self.backend.qp_operations();
+            run.qp_iterations += solution.iterations;
+            if let Some(e) = SolveError::from_qp(solution.status) {
+                if run.iterations == 0 {
+                    return self.fail(&set, e);
+                }
+                break;
+            }
+            run.iterations += 1;
+            let decrease = self.take_qp(&mut run, &solution);
+            // Without soft rows the KKT residual needs only the objective's gradient (the
+            // box and the increment rows do not move with the linearisation).
+            if N == NUC {
+                match self.gradient_first(&mut run, decrease, tol, hessian_reused, state, reference, params) {
+                    Shortcut::Converged => break,
+                    Shortcut::Reuse => {
+                        hessian_reused = true;
+                        continue;
+                    }
+                    Shortcut::None => {}
+                }
+            }
+            if let Err(e) = self.line_search(&mut run, decrease, state, reference, params) {
+                return self.fail(&set, e);
+            }
+            hessian_reused = false;
+        }
+        let point = self.nominal_point();
+        Ok(self.answer(run, true, point, settings.warm_start, state, reference, params))
+    }
+
+    /// Keeps the QP's answer and multipliers; the decrease its step must make.
+    fn take_qp(&mut self, run: &mut Run<T>, solution: &QpSolution<T, N, M>) -> Decrease<T> {
+        run.max_row_violation = solution.max_row_violation;
+        self.z = solution.z;
+        self.y_bounds = solution.y_bounds;
+        self.y_rows = solution.y_rows;
+        // The QP's model at the current point is the objective there.
+        let predicted = self.qp.objective(&self.nominal_point()) - solution.objective;
+        Decrease {
+            merit: run.merit,
+            predicted,
+            small: T::from_f64(1e-12) * (T::ONE + run.merit.abs()),
+        }
+    }
+
+    /// After a step short enough for the Newton model to have been accurate (at most
+    /// `100 sqrt(tol)` relative), the KKT residual at its end from the adjoint gradient
+    /// alone, and if the point is not optimal yet one more QP on the same Hessian with that
+    /// gradient (once per linearisation: the Newton step on a Hessian one short step old
+    /// converges nearly as fast) instead of a linearisation.
+    #[allow(clippy::too_many_arguments)]
+    fn gradient_first(
+        &mut self,
+        run: &mut Run<T>,
+        decrease: Decrease<T>,
+        tol: T,
+        hessian_reused: bool,
+        state: &K::State,
+        reference: &K::Reference,
+        params: &K::Params,
+    ) -> Shortcut {
+        let start = self.ubar.as_flattened();
+        let (mut step_size, mut scale) = (T::ZERO, T::ONE);
+        for c in 0..NUC {
+            step_size = step_size.max((self.z[c] - start[c]).abs());
+            scale = scale.max(start[c].abs());
+        }
+        if step_size > T::from_f64(100.0) * tol.sqrt() * scale {
+            return Shortcut::None;
+        }
+        let trial = self.moves_of_z();
+        run.operations += K::GRADIENT_OPERATIONS;
+        let Ok((f, grad)) = self.kernels.value_and_gradient(&trial, state, reference, params)
+        else {
+            return Shortcut::None;
+        };
+        if !decrease.enough(f, T::ONE) {
+            return Shortcut::None;
+        }
+        let flat = grad.as_flattened();
+        let grad: [T; N] = core::array::from_fn(|c| if c < NUC { flat[c] } else { T::ZERO });
+        let point: [T; N] = core::array::from_fn(|c| if c < NUC { self.z[c] } else { T::ZERO });
+        let r = self.kkt_residual_with(&grad, &point);
+        if r > tol && hessian_reused {
+            return Shortcut::None;
+        }
+        self.ubar = trial;
+        run.merit = f;
+        run.step_length = T::ONE;
+        run.kkt = r;
+        if r <= tol {
+            run.converged = true;
+            return Shortcut::Converged;
+        }
+        let hz = self.qp.hessian_times(&point);
+        for c in 0..NUC {
+            self.qp.g[c] = grad[c] - hz[c];
+        }
+        Shortcut::Reuse
+    }
+
+    /// Backtracking on the objective along the QP's step, 29 halvings at most; the full step
+    /// is linearised at once (its objective comes with the linearisation, which the next
+    /// iteration needs when the step is taken, the common case), a shorter one after it is
+    /// found. `Err` when the point's linearisation is lost.
+    fn line_search(
+        &mut self,
+        run: &mut Run<T>,
+        decrease: Decrease<T>,
+        state: &K::State,
+        reference: &K::Reference,
+        params: &K::Params,
+    ) -> Result<(), SolveError> {
+        let start = self.ubar;
+        let target = self.moves_of_z();
+        let mut alpha = T::ONE;
+        let mut trial = target;
+        self.ubar = trial;
+        let full = self.linearize_at(state, reference, params);
+        run.operations += K::LINEARIZATION_OPERATIONS;
+        let mut trial_merit = full.unwrap_or(T::INFINITY);
+        let mut linearised = full.is_ok();
+        if !decrease.enough(trial_merit, alpha) {
+            linearised = false;
+            for _ in 1..30 {
+                alpha = alpha * T::from_f64(0.5);
+                for j in 0..NC {
+                    for i in 0..NU {
+                        trial[j][i] = start[j][i] + alpha * (target[j][i] - start[j][i]);
+                    }
+                }
+                trial_merit = K::predict(&trial, state, reference, params).0;
+                run.operations += K::OBJECTIVE_OPERATIONS;
+                if decrease.enough(trial_merit, alpha) {
+                    break;
+                }
+            }
+        }
+        run.step_length = alpha;
+        self.ubar = trial;
+        run.merit = trial_merit;
+        if !linearised {
+            run.operations += K::LINEARIZATION_OPERATIONS;
+            self.linearize_at(state, reference, params)
+                .map_err(|_| SolveError::ModelNonFinite)?;
+        }
+        Ok(())
+    }
+
+    /// The QP answer's moves.
+    fn moves_of_z(&self) -> [[T; NU]; NC] {
+        core::array::from_fn(|j| core::array::from_fn(|i| self.z[j * NU + i]))
+    }
+}
