@@ -224,6 +224,7 @@ impl AsrReplanner {
     pub const QP_ROWS: usize = 0usize;
     ///Penalty 0 at a state (and an entry of its array): its value, its gradient in its arguments `(x, y)` and their Hessian (packed lower triangle).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn penalty0<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 4usize],
@@ -309,6 +310,7 @@ impl AsrReplanner {
     }
     ///Penalty 0's value alone (what the objective sums).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn penalty0_value<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 4usize],
@@ -343,6 +345,7 @@ impl AsrReplanner {
     }
     ///Penalty 0's value and gradient (what the objective's gradient sums), without its Hessian.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn penalty0_gradient<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 4usize],
@@ -415,6 +418,7 @@ impl AsrReplanner {
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn step<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         u: &[S; 1usize],
@@ -443,6 +447,7 @@ impl AsrReplanner {
     }
     /// The declared outputs.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn outputs<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 4usize],
@@ -451,6 +456,7 @@ impl AsrReplanner {
     }
     ///The step and its Jacobian's 2 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing), then the 2 non-constant entries of its Hessians in `(x, u)` (for the exact Hessian: state by state, packed lower triangles).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn linearize<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         u: &[S; 1usize],
@@ -486,6 +492,7 @@ impl AsrReplanner {
     }
     ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn observe<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 4usize],
@@ -497,6 +504,7 @@ impl AsrReplanner {
     }
     /// The observed quantities alone (what the objective needs).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn observed<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 4usize],
@@ -632,6 +640,7 @@ for AsrReplannerKernels<T> {
         }
         Ok(())
     }
+    #[inline(always)]
     fn linearize(
         &mut self,
         moves: &[[T; 1usize]; 2usize],
@@ -694,6 +703,7 @@ for AsrReplannerKernels<T> {
         }
         Ok(cost)
     }
+    #[inline(always)]
     fn condense(
         &mut self,
         qp: &mut ::mpc_runtime::qp::QpProblem<T, 2usize, 0usize>,
@@ -2389,6 +2399,7 @@ for AsrReplannerKernels<T> {
             qp.g[1usize] = c1800;
         }
     }
+    #[inline(always)]
     fn bounds(
         &self,
         qp: &mut ::mpc_runtime::qp::QpProblem<T, 2usize, 0usize>,
@@ -2738,7 +2749,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
             reference,
             params,
         )?;
-        Ok(::core::array::from_fn(|c| grad[c / 1usize][c % 1usize]))
+        let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+        flat.copy_from_slice(grad.as_flattened());
+        Ok(flat)
     }
     ///Solves one step: runs up to 50 SQP iterations from the previous moves as they were: each linearises along the current moves (the exact Hessian of the objective in the moves, the model's curvature carried by second-order sensitivities, its eigenvalues floored so the QP stays convex), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
     pub fn solve(

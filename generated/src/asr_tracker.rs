@@ -878,6 +878,7 @@ impl AsrTracker {
     }
     /// The declared outputs.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn outputs<S: ::mpc_runtime::Scalar>(
         x: &[S; 5usize],
         p: &[S; 1usize],
@@ -887,6 +888,7 @@ impl AsrTracker {
     }
     ///The step and its Jacobian's 29 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn linearize<S: ::mpc_runtime::Scalar>(
         x: &[S; 5usize],
         u: &[S; 4usize],
@@ -4093,6 +4095,7 @@ impl AsrTracker {
     }
     ///The 5 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn observe<S: ::mpc_runtime::Scalar>(
         x: &[S; 5usize],
         p: &[S; 1usize],
@@ -4106,6 +4109,7 @@ impl AsrTracker {
     }
     /// The observed quantities alone (what the objective needs).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn observed<S: ::mpc_runtime::Scalar>(
         x: &[S; 5usize],
         p: &[S; 1usize],
@@ -4320,6 +4324,7 @@ for AsrTrackerKernels<T> {
         }
         Ok(())
     }
+    #[inline(always)]
     fn linearize(
         &mut self,
         moves: &[[T; 4usize]; 2usize],
@@ -4415,6 +4420,7 @@ for AsrTrackerKernels<T> {
         }
         Ok(cost)
     }
+    #[inline(always)]
     fn condense(
         &mut self,
         qp: &mut ::mpc_runtime::qp::QpProblem<T, 88usize, 82usize>,
@@ -6143,6 +6149,7 @@ for AsrTrackerKernels<T> {
             qp.g[a] = self.gsum[a];
         }
     }
+    #[inline(always)]
     fn bounds(
         &self,
         qp: &mut ::mpc_runtime::qp::QpProblem<T, 88usize, 82usize>,
@@ -6766,7 +6773,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
             reference,
             params,
         )?;
-        Ok(::core::array::from_fn(|c| grad[c / 4usize][c % 4usize]))
+        let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 8usize];
+        flat.copy_from_slice(grad.as_flattened());
+        Ok(flat)
     }
     ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
     pub fn solve(
@@ -7747,6 +7756,7 @@ impl AsrTrackerUnrolled {
     }
     /// The declared outputs.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn outputs<S: ::mpc_runtime::Scalar>(
         x: &[S; 5usize],
         p: &[S; 1usize],
@@ -7756,6 +7766,7 @@ impl AsrTrackerUnrolled {
     }
     ///The step and its Jacobian's 29 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn linearize<S: ::mpc_runtime::Scalar>(
         x: &[S; 5usize],
         u: &[S; 4usize],
@@ -10962,6 +10973,7 @@ impl AsrTrackerUnrolled {
     }
     ///The 5 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn observe<S: ::mpc_runtime::Scalar>(
         x: &[S; 5usize],
         p: &[S; 1usize],
@@ -10975,6 +10987,7 @@ impl AsrTrackerUnrolled {
     }
     /// The observed quantities alone (what the objective needs).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn observed<S: ::mpc_runtime::Scalar>(
         x: &[S; 5usize],
         p: &[S; 1usize],
@@ -11200,6 +11213,7 @@ for AsrTrackerUnrolledKernels<T> {
         }
         Ok(())
     }
+    #[inline(always)]
     fn linearize(
         &mut self,
         moves: &[[T; 4usize]; 2usize],
@@ -11295,6 +11309,7 @@ for AsrTrackerUnrolledKernels<T> {
         }
         Ok(cost)
     }
+    #[inline(always)]
     fn condense(
         &mut self,
         qp: &mut ::mpc_runtime::qp::QpProblem<T, 88usize, 82usize>,
@@ -21837,6 +21852,7 @@ for AsrTrackerUnrolledKernels<T> {
             self.offset[60usize + 19usize] = c10408;
         }
     }
+    #[inline(always)]
     fn bounds(
         &self,
         qp: &mut ::mpc_runtime::qp::QpProblem<T, 88usize, 82usize>,
@@ -22462,7 +22478,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
             reference,
             params,
         )?;
-        Ok(::core::array::from_fn(|c| grad[c / 4usize][c % 4usize]))
+        let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 8usize];
+        flat.copy_from_slice(grad.as_flattened());
+        Ok(flat)
     }
     ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
     pub fn solve(

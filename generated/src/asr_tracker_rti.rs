@@ -894,6 +894,7 @@ impl AsrTrackerRti {
     }
     /// The declared outputs.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn outputs<S: ::mpc_runtime::Scalar>(
         x: &[S; 5usize],
         p: &[S; 4usize],
@@ -902,6 +903,7 @@ impl AsrTrackerRti {
     }
     ///The step and its Jacobian's 29 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn linearize<S: ::mpc_runtime::Scalar>(
         x: &[S; 5usize],
         u: &[S; 4usize],
@@ -4180,6 +4182,7 @@ impl AsrTrackerRti {
     }
     ///The 5 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn observe<S: ::mpc_runtime::Scalar>(
         x: &[S; 5usize],
         p: &[S; 4usize],
@@ -4193,6 +4196,7 @@ impl AsrTrackerRti {
     }
     /// The observed quantities alone (what the objective needs).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn observed<S: ::mpc_runtime::Scalar>(
         x: &[S; 5usize],
         p: &[S; 4usize],
@@ -4392,6 +4396,7 @@ for AsrTrackerRtiKernels<T> {
         }
         Ok(())
     }
+    #[inline(always)]
     fn linearize(
         &mut self,
         moves: &[[T; 4usize]; 2usize],
@@ -4487,6 +4492,7 @@ for AsrTrackerRtiKernels<T> {
         }
         Ok(cost)
     }
+    #[inline(always)]
     fn condense(
         &mut self,
         qp: &mut ::mpc_runtime::qp::QpProblem<T, 88usize, 80usize>,
@@ -6175,6 +6181,7 @@ for AsrTrackerRtiKernels<T> {
             qp.g[a] = self.gsum[a];
         }
     }
+    #[inline(always)]
     fn bounds(
         &self,
         qp: &mut ::mpc_runtime::qp::QpProblem<T, 88usize, 80usize>,
@@ -6764,7 +6771,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerRti<T> {
             reference,
             params,
         )?;
-        Ok(::core::array::from_fn(|c| grad[c / 4usize][c % 4usize]))
+        let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 8usize];
+        flat.copy_from_slice(grad.as_flattened());
+        Ok(flat)
     }
     ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
     pub fn solve(

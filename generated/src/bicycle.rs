@@ -196,6 +196,7 @@ impl Bicycle {
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn step<S: ::mpc_runtime::Scalar>(
         x: &[S; 4usize],
         u: &[S; 2usize],
@@ -320,6 +321,7 @@ impl Bicycle {
     }
     /// The declared outputs.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn outputs<S: ::mpc_runtime::Scalar>(
         x: &[S; 4usize],
         p: &[S; 0usize],
@@ -328,6 +330,7 @@ impl Bicycle {
     }
     ///The step and its Jacobian's 11 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn linearize<S: ::mpc_runtime::Scalar>(
         x: &[S; 4usize],
         u: &[S; 2usize],
@@ -752,6 +755,7 @@ impl Bicycle {
     }
     ///The 4 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn observe<S: ::mpc_runtime::Scalar>(
         x: &[S; 4usize],
         p: &[S; 0usize],
@@ -764,6 +768,7 @@ impl Bicycle {
     }
     /// The observed quantities alone (what the objective needs).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn observed<S: ::mpc_runtime::Scalar>(
         x: &[S; 4usize],
         p: &[S; 0usize],
@@ -902,6 +907,7 @@ for BicycleKernels<T> {
         }
         Ok(())
     }
+    #[inline(always)]
     fn linearize(
         &mut self,
         moves: &[[T; 2usize]; 3usize],
@@ -959,6 +965,7 @@ for BicycleKernels<T> {
         }
         Ok(cost)
     }
+    #[inline(always)]
     fn condense(
         &mut self,
         qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 2usize>,
@@ -4602,6 +4609,7 @@ for BicycleKernels<T> {
             qp.g[5usize] = c4062;
         }
     }
+    #[inline(always)]
     fn bounds(
         &self,
         qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 2usize>,
@@ -5011,7 +5019,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Bicycle<T> {
             reference,
             params,
         )?;
-        Ok(::core::array::from_fn(|c| grad[c / 2usize][c % 2usize]))
+        let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+        flat.copy_from_slice(grad.as_flattened());
+        Ok(flat)
     }
     ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
     pub fn solve(

@@ -195,6 +195,7 @@ impl DiffDrive {
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn step<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         u: &[S; 2usize],
@@ -275,6 +276,7 @@ impl DiffDrive {
     }
     /// The declared outputs.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn outputs<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 0usize],
@@ -283,6 +285,7 @@ impl DiffDrive {
     }
     ///The step and its Jacobian's 6 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn linearize<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         u: &[S; 2usize],
@@ -527,6 +530,7 @@ impl DiffDrive {
     }
     ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn observe<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 0usize],
@@ -538,6 +542,7 @@ impl DiffDrive {
     }
     /// The observed quantities alone (what the objective needs).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn observed<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 0usize],
@@ -687,6 +692,7 @@ for DiffDriveKernels<T> {
         }
         Ok(())
     }
+    #[inline(always)]
     fn linearize(
         &mut self,
         moves: &[[T; 2usize]; 3usize],
@@ -748,6 +754,7 @@ for DiffDriveKernels<T> {
         }
         Ok(cost)
     }
+    #[inline(always)]
     fn condense(
         &mut self,
         qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 4usize>,
@@ -4056,6 +4063,7 @@ for DiffDriveKernels<T> {
             qp.g[5usize] = c3790;
         }
     }
+    #[inline(always)]
     fn bounds(
         &self,
         qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 4usize>,
@@ -4477,7 +4485,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DiffDrive<T> {
             reference,
             params,
         )?;
-        Ok(::core::array::from_fn(|c| grad[c / 2usize][c % 2usize]))
+        let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+        flat.copy_from_slice(grad.as_flattened());
+        Ok(flat)
     }
     ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
     pub fn solve(

@@ -183,6 +183,7 @@ impl DoubleIntegrator {
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn step<S: ::mpc_runtime::Scalar>(
         x: &[S; 2usize],
         u: &[S; 1usize],
@@ -201,6 +202,7 @@ impl DoubleIntegrator {
     }
     /// The declared outputs.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn outputs<S: ::mpc_runtime::Scalar>(
         x: &[S; 2usize],
         p: &[S; 0usize],
@@ -209,6 +211,7 @@ impl DoubleIntegrator {
     }
     ///The step and its Jacobian's 0 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn linearize<S: ::mpc_runtime::Scalar>(
         x: &[S; 2usize],
         u: &[S; 1usize],
@@ -227,6 +230,7 @@ impl DoubleIntegrator {
     }
     ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn observe<S: ::mpc_runtime::Scalar>(
         x: &[S; 2usize],
         p: &[S; 0usize],
@@ -237,6 +241,7 @@ impl DoubleIntegrator {
     }
     /// The observed quantities alone (what the objective needs).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn observed<S: ::mpc_runtime::Scalar>(
         x: &[S; 2usize],
         p: &[S; 0usize],
@@ -380,6 +385,7 @@ for DoubleIntegratorKernels<T> {
         }
         Ok(())
     }
+    #[inline(always)]
     fn linearize(
         &mut self,
         moves: &[[T; 1usize]; 4usize],
@@ -427,6 +433,7 @@ for DoubleIntegratorKernels<T> {
         }
         Ok(cost)
     }
+    #[inline(always)]
     fn condense(
         &mut self,
         qp: &mut ::mpc_runtime::qp::QpProblem<T, 4usize, 0usize>,
@@ -919,6 +926,7 @@ for DoubleIntegratorKernels<T> {
             qp.g[3usize] = c1161;
         }
     }
+    #[inline(always)]
     fn bounds(
         &self,
         qp: &mut ::mpc_runtime::qp::QpProblem<T, 4usize, 0usize>,
@@ -1249,7 +1257,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
             reference,
             params,
         )?;
-        Ok(::core::array::from_fn(|c| grad[c / 1usize][c % 1usize]))
+        let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+        flat.copy_from_slice(grad.as_flattened());
+        Ok(flat)
     }
     ///Solves one step: solves the QP of the linear model exactly. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
     pub fn solve(

@@ -187,6 +187,7 @@ impl MassSpring {
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn step<S: ::mpc_runtime::Scalar>(
         x: &[S; 2usize],
         u: &[S; 1usize],
@@ -215,6 +216,7 @@ impl MassSpring {
     }
     /// The declared outputs.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn outputs<S: ::mpc_runtime::Scalar>(
         x: &[S; 2usize],
         p: &[S; 2usize],
@@ -225,6 +227,7 @@ impl MassSpring {
     }
     ///The step and its Jacobian's 0 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn linearize<S: ::mpc_runtime::Scalar>(
         x: &[S; 2usize],
         u: &[S; 1usize],
@@ -253,6 +256,7 @@ impl MassSpring {
     }
     ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn observe<S: ::mpc_runtime::Scalar>(
         x: &[S; 2usize],
         p: &[S; 2usize],
@@ -264,6 +268,7 @@ impl MassSpring {
     }
     /// The observed quantities alone (what the objective needs).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn observed<S: ::mpc_runtime::Scalar>(
         x: &[S; 2usize],
         p: &[S; 2usize],
@@ -826,6 +831,7 @@ for MassSpringKernels<T> {
         }
         Ok(())
     }
+    #[inline(always)]
     fn linearize(
         &mut self,
         moves: &[[T; 1usize]; 3usize],
@@ -885,6 +891,7 @@ for MassSpringKernels<T> {
         }
         Ok(cost)
     }
+    #[inline(always)]
     fn condense(
         &mut self,
         qp: &mut ::mpc_runtime::qp::QpProblem<T, 48usize, 45usize>,
@@ -1407,6 +1414,7 @@ for MassSpringKernels<T> {
             self.offset[30usize + 14usize] = c785;
         }
     }
+    #[inline(always)]
     fn bounds(
         &self,
         qp: &mut ::mpc_runtime::qp::QpProblem<T, 48usize, 45usize>,
@@ -3519,7 +3527,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
             reference,
             params,
         )?;
-        Ok(::core::array::from_fn(|c| grad[c / 1usize][c % 1usize]))
+        let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+        flat.copy_from_slice(grad.as_flattened());
+        Ok(flat)
     }
     ///Solves one step: solves the QP of the linear model exactly. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
     pub fn solve(

@@ -181,6 +181,7 @@ impl MassSpringDamper {
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn step<S: ::mpc_runtime::Scalar>(
         x: &[S; 2usize],
         u: &[S; 1usize],
@@ -233,6 +234,7 @@ impl MassSpringDamper {
     }
     /// The declared outputs.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn outputs<S: ::mpc_runtime::Scalar>(
         x: &[S; 2usize],
         p: &[S; 0usize],
@@ -241,6 +243,7 @@ impl MassSpringDamper {
     }
     ///The step and its Jacobian's 0 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn linearize<S: ::mpc_runtime::Scalar>(
         x: &[S; 2usize],
         u: &[S; 1usize],
@@ -293,6 +296,7 @@ impl MassSpringDamper {
     }
     ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn observe<S: ::mpc_runtime::Scalar>(
         x: &[S; 2usize],
         p: &[S; 0usize],
@@ -303,6 +307,7 @@ impl MassSpringDamper {
     }
     /// The observed quantities alone (what the objective needs).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn observed<S: ::mpc_runtime::Scalar>(
         x: &[S; 2usize],
         p: &[S; 0usize],
@@ -1174,6 +1179,7 @@ for MassSpringDamperKernels<T> {
         }
         Ok(())
     }
+    #[inline(always)]
     fn linearize(
         &mut self,
         moves: &[[T; 1usize]; 4usize],
@@ -1233,6 +1239,7 @@ for MassSpringDamperKernels<T> {
         }
         Ok(cost)
     }
+    #[inline(always)]
     fn condense(
         &mut self,
         qp: &mut ::mpc_runtime::qp::QpProblem<T, 64usize, 60usize>,
@@ -2164,6 +2171,7 @@ for MassSpringDamperKernels<T> {
             self.offset[30usize + 29usize] = c1662;
         }
     }
+    #[inline(always)]
     fn bounds(
         &self,
         qp: &mut ::mpc_runtime::qp::QpProblem<T, 64usize, 60usize>,
@@ -6755,7 +6763,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
             reference,
             params,
         )?;
-        Ok(::core::array::from_fn(|c| grad[c / 1usize][c % 1usize]))
+        let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+        flat.copy_from_slice(grad.as_flattened());
+        Ok(flat)
     }
     ///Solves one step: solves the QP of the linear model exactly. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
     pub fn solve(

@@ -212,6 +212,7 @@ impl ObstacleUnicycle {
     pub const QP_ROWS: usize = 0usize;
     ///Penalty 0 at a state (and an entry of its array): its value, its gradient in its arguments `(x, y)` and their Hessian (packed lower triangle).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn penalty0<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 0usize],
@@ -293,6 +294,7 @@ impl ObstacleUnicycle {
     }
     ///Penalty 0's value alone (what the objective sums).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn penalty0_value<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 0usize],
@@ -323,6 +325,7 @@ impl ObstacleUnicycle {
     }
     ///Penalty 0's value and gradient (what the objective's gradient sums), without its Hessian.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn penalty0_gradient<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 0usize],
@@ -387,6 +390,7 @@ impl ObstacleUnicycle {
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn step<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         u: &[S; 2usize],
@@ -462,6 +466,7 @@ impl ObstacleUnicycle {
     }
     /// The declared outputs.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn outputs<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 0usize],
@@ -470,6 +475,7 @@ impl ObstacleUnicycle {
     }
     ///The step and its Jacobian's 6 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn linearize<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         u: &[S; 2usize],
@@ -641,6 +647,7 @@ impl ObstacleUnicycle {
     }
     ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn observe<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 0usize],
@@ -651,6 +658,7 @@ impl ObstacleUnicycle {
     }
     /// The observed quantities alone (what the objective needs).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn observed<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 0usize],
@@ -789,6 +797,7 @@ for ObstacleUnicycleKernels<T> {
         }
         Ok(())
     }
+    #[inline(always)]
     fn linearize(
         &mut self,
         moves: &[[T; 2usize]; 3usize],
@@ -862,6 +871,7 @@ for ObstacleUnicycleKernels<T> {
         }
         Ok(cost)
     }
+    #[inline(always)]
     fn condense(
         &mut self,
         qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
@@ -4887,6 +4897,7 @@ for ObstacleUnicycleKernels<T> {
             qp.g[5usize] = c4235;
         }
     }
+    #[inline(always)]
     fn bounds(
         &self,
         qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
@@ -5255,7 +5266,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
             reference,
             params,
         )?;
-        Ok(::core::array::from_fn(|c| grad[c / 2usize][c % 2usize]))
+        let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+        flat.copy_from_slice(grad.as_flattened());
+        Ok(flat)
     }
     ///Solves one step: runs up to 200 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
     pub fn solve(
@@ -5580,6 +5593,7 @@ impl ObstacleUnicycleExact {
     pub const QP_ROWS: usize = 0usize;
     ///Penalty 0 at a state (and an entry of its array): its value, its gradient in its arguments `(x, y)` and their Hessian (packed lower triangle).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn penalty0<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 0usize],
@@ -5661,6 +5675,7 @@ impl ObstacleUnicycleExact {
     }
     ///Penalty 0's value alone (what the objective sums).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn penalty0_value<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 0usize],
@@ -5691,6 +5706,7 @@ impl ObstacleUnicycleExact {
     }
     ///Penalty 0's value and gradient (what the objective's gradient sums), without its Hessian.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn penalty0_gradient<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 0usize],
@@ -5755,6 +5771,7 @@ impl ObstacleUnicycleExact {
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn step<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         u: &[S; 2usize],
@@ -5830,6 +5847,7 @@ impl ObstacleUnicycleExact {
     }
     /// The declared outputs.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn outputs<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 0usize],
@@ -5838,6 +5856,7 @@ impl ObstacleUnicycleExact {
     }
     ///The step and its Jacobian's 6 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing), then the 10 non-constant entries of its Hessians in `(x, u)` (for the exact Hessian: state by state, packed lower triangles).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn linearize<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         u: &[S; 2usize],
@@ -6167,6 +6186,7 @@ impl ObstacleUnicycleExact {
     }
     ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn observe<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 0usize],
@@ -6177,6 +6197,7 @@ impl ObstacleUnicycleExact {
     }
     /// The observed quantities alone (what the objective needs).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn observed<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 0usize],
@@ -6324,6 +6345,7 @@ for ObstacleUnicycleExactKernels<T> {
         }
         Ok(())
     }
+    #[inline(always)]
     fn linearize(
         &mut self,
         moves: &[[T; 2usize]; 3usize],
@@ -6392,6 +6414,7 @@ for ObstacleUnicycleExactKernels<T> {
         }
         Ok(cost)
     }
+    #[inline(always)]
     fn condense(
         &mut self,
         qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
@@ -8504,6 +8527,7 @@ for ObstacleUnicycleExactKernels<T> {
             qp.g[a] = self.gsum[a];
         }
     }
+    #[inline(always)]
     fn bounds(
         &self,
         qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
@@ -8889,7 +8913,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
             reference,
             params,
         )?;
-        Ok(::core::array::from_fn(|c| grad[c / 2usize][c % 2usize]))
+        let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+        flat.copy_from_slice(grad.as_flattened());
+        Ok(flat)
     }
     ///Solves one step: runs up to 200 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (the exact Hessian of the objective in the moves, the model's curvature carried by second-order sensitivities, its eigenvalues floored so the QP stays convex), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance. The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
     pub fn solve(

@@ -404,6 +404,7 @@ impl Quadrotor {
     }
     /// The declared outputs.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn outputs<S: ::mpc_runtime::Scalar>(
         x: &[S; 6usize],
         p: &[S; 0usize],
@@ -412,6 +413,7 @@ impl Quadrotor {
     }
     ///The step and its Jacobian's 16 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn linearize<S: ::mpc_runtime::Scalar>(
         x: &[S; 6usize],
         u: &[S; 2usize],
@@ -1069,6 +1071,7 @@ impl Quadrotor {
     }
     ///The 6 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn observe<S: ::mpc_runtime::Scalar>(
         x: &[S; 6usize],
         p: &[S; 0usize],
@@ -1083,6 +1086,7 @@ impl Quadrotor {
     }
     /// The observed quantities alone (what the objective needs).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn observed<S: ::mpc_runtime::Scalar>(
         x: &[S; 6usize],
         p: &[S; 0usize],
@@ -1245,6 +1249,7 @@ for QuadrotorKernels<T> {
         }
         Ok(())
     }
+    #[inline(always)]
     fn linearize(
         &mut self,
         moves: &[[T; 2usize]; 3usize],
@@ -1320,6 +1325,7 @@ for QuadrotorKernels<T> {
         }
         Ok(cost)
     }
+    #[inline(always)]
     fn condense(
         &mut self,
         qp: &mut ::mpc_runtime::qp::QpProblem<T, 46usize, 40usize>,
@@ -2757,6 +2763,7 @@ for QuadrotorKernels<T> {
             qp.g[a] = self.gsum[a];
         }
     }
+    #[inline(always)]
     fn bounds(
         &self,
         qp: &mut ::mpc_runtime::qp::QpProblem<T, 46usize, 40usize>,
@@ -3264,7 +3271,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
             reference,
             params,
         )?;
-        Ok(::core::array::from_fn(|c| grad[c / 2usize][c % 2usize]))
+        let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+        flat.copy_from_slice(grad.as_flattened());
+        Ok(flat)
     }
     ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
     pub fn solve(

@@ -189,6 +189,7 @@ impl Unicycle {
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn step<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         u: &[S; 2usize],
@@ -264,6 +265,7 @@ impl Unicycle {
     }
     /// The declared outputs.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn outputs<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 0usize],
@@ -281,6 +283,7 @@ impl Unicycle {
     }
     ///The step and its Jacobian's 6 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn linearize<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         u: &[S; 2usize],
@@ -452,6 +455,7 @@ impl Unicycle {
     }
     ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn observe<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 0usize],
@@ -471,6 +475,7 @@ impl Unicycle {
     }
     /// The observed quantities alone (what the objective needs).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn observed<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 0usize],
@@ -600,6 +605,7 @@ for UnicycleKernels<T> {
         }
         Ok(())
     }
+    #[inline(always)]
     fn linearize(
         &mut self,
         moves: &[[T; 2usize]; 3usize],
@@ -655,6 +661,7 @@ for UnicycleKernels<T> {
         }
         Ok(cost)
     }
+    #[inline(always)]
     fn condense(
         &mut self,
         qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
@@ -3067,6 +3074,7 @@ for UnicycleKernels<T> {
             qp.g[5usize] = c2639;
         }
     }
+    #[inline(always)]
     fn bounds(
         &self,
         qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
@@ -3429,7 +3437,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
             reference,
             params,
         )?;
-        Ok(::core::array::from_fn(|c| grad[c / 2usize][c % 2usize]))
+        let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+        flat.copy_from_slice(grad.as_flattened());
+        Ok(flat)
     }
     ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
     pub fn solve(
@@ -3705,6 +3715,7 @@ impl UnicycleLooped {
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn step<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         u: &[S; 2usize],
@@ -3780,6 +3791,7 @@ impl UnicycleLooped {
     }
     /// The declared outputs.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn outputs<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 0usize],
@@ -3797,6 +3809,7 @@ impl UnicycleLooped {
     }
     ///The step and its Jacobian's 6 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn linearize<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         u: &[S; 2usize],
@@ -3968,6 +3981,7 @@ impl UnicycleLooped {
     }
     ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states.
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn observe<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 0usize],
@@ -3987,6 +4001,7 @@ impl UnicycleLooped {
     }
     /// The observed quantities alone (what the objective needs).
     #[allow(unused_variables, clippy::all)]
+    #[inline]
     pub fn observed<S: ::mpc_runtime::Scalar>(
         x: &[S; 3usize],
         p: &[S; 0usize],
@@ -4123,6 +4138,7 @@ for UnicycleLoopedKernels<T> {
         }
         Ok(())
     }
+    #[inline(always)]
     fn linearize(
         &mut self,
         moves: &[[T; 2usize]; 3usize],
@@ -4178,6 +4194,7 @@ for UnicycleLoopedKernels<T> {
         }
         Ok(cost)
     }
+    #[inline(always)]
     fn condense(
         &mut self,
         qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
@@ -5033,6 +5050,7 @@ for UnicycleLoopedKernels<T> {
             qp.g[a] = self.gsum[a];
         }
     }
+    #[inline(always)]
     fn bounds(
         &self,
         qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
@@ -5397,7 +5415,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
             reference,
             params,
         )?;
-        Ok(::core::array::from_fn(|c| grad[c / 2usize][c % 2usize]))
+        let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+        flat.copy_from_slice(grad.as_flattened());
+        Ok(flat)
     }
     ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
     pub fn solve(

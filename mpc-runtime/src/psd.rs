@@ -206,7 +206,10 @@ pub fn convexify_block<T: Real, const N: usize, const K: usize>(h: &mut [[T; N];
         }
     }
     if K == 2 {
-        let floored = floor_2(&[block[0][0], block[1][0], block[1][1]], T::from_f64(RELATIVE_FLOOR) * scale);
+        let floored = floor_2(
+            &[block[0][0], block[1][0], block[1][1]],
+            T::from_f64(RELATIVE_FLOOR) * scale,
+        );
         (h[0][0], h[1][0], h[0][1], h[1][1]) = (floored[0], floored[1], floored[1], floored[2]);
         return;
     }

@@ -45,6 +45,16 @@ impl<T: Real> Run<T> {
     }
 }
 
+/// Where a solve's moves `ubar` come from, and so where its slacks and states do.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum AnswerAt {
+    /// A point the solve linearised at (the SQP's iterate): its slacks are the smallest
+    /// that hold the soft rows there, its states the linearisation's.
+    Linearisation,
+    /// The last QP's answer (one QP): its slacks are the QP's, its states simulated.
+    QpSolution,
+}
+
 /// A solve's answer in flat arrays, as [`step`] turns it into the controller's `Step`.
 #[derive(Clone, Copy, Debug)]
 pub struct Report<T, S, const NU: usize, const NC: usize, const N: usize> {
@@ -124,13 +134,12 @@ where
     /// The answer of a run that ended at `ubar`: the moves put onto the hard bounds (which
     /// the QP holds to its tolerance, and an answer at its iteration cap may miss in its
     /// rows), move by move within the increment limits; the states and objective of the
-    /// last linearisation unless the projection moved the moves (or the run's answer is a
-    /// QP's, not a linearised point); the slacks of `point`.
+    /// last linearisation unless the projection moved the moves (or `ubar` is a QP's answer,
+    /// not a linearised point); the slacks of `at`.
     pub(crate) fn answer(
         &mut self,
         mut run: Run<T>,
-        linearised: bool,
-        point: [T; N],
+        at: AnswerAt,
         warm_start: WarmStart,
         state: &K::State,
         reference: &K::Reference,
@@ -150,7 +159,11 @@ where
                 bound_projection = bound_projection.max((self.moves[j][i] - self.ubar[j][i]).abs());
             }
         }
-        let (objective, states) = if bound_projection != T::ZERO || !linearised {
+        let point = match at {
+            AnswerAt::Linearisation => self.nominal_point(),
+            AnswerAt::QpSolution => self.z,
+        };
+        let (objective, states) = if bound_projection != T::ZERO || at == AnswerAt::QpSolution {
             run.operations += K::OBJECTIVE_OPERATIONS;
             K::predict(&self.moves, state, reference, params)
         } else {

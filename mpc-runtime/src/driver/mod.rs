@@ -129,7 +129,9 @@ where
         reference: &K::Reference,
         params: &K::Params,
     ) -> Result<T, SolveError> {
-        let cost = self.kernels.linearize(&self.ubar, state, reference, params)?;
+        let cost = self
+            .kernels
+            .linearize(&self.ubar, state, reference, params)?;
         self.kernels.condense(&mut self.qp, &self.ubar, reference);
         if K::EXACT_HESSIAN && crate::psd::indefinite_block::<T, N, NUC>(&self.qp.h) {
             self.kernels.gauss_newton();

@@ -1,7 +1,7 @@
 //! One QP per call (modes `qp`, `ltv`, `rti`): the model linearised along the warm start,
 //! condensed, and the QP's answer taken whole (one real-time iteration).
 
-use super::answer::{Report, Run};
+use super::answer::{AnswerAt, Report, Run};
 use super::{Kernels, QpBackend, Solver};
 use crate::mpc::{SolveError, WarmStart};
 use crate::qp::QpStatus;
@@ -48,6 +48,13 @@ where
         for (c, u) in self.ubar.as_flattened_mut().iter_mut().enumerate() {
             *u = self.z[c];
         }
-        Ok(self.answer(run, false, self.z, warm_start, state, reference, params))
+        Ok(self.answer(
+            run,
+            AnswerAt::QpSolution,
+            warm_start,
+            state,
+            reference,
+            params,
+        ))
     }
 }

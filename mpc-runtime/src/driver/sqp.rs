@@ -2,7 +2,7 @@
 //! the QP of the current linearisation and backtracks along its step on the objective
 //! (Armijo), until the scaled KKT residual is below the tolerance.
 
-use super::answer::{Report, Run};
+use super::answer::{AnswerAt, Report, Run};
 use super::{Kernels, QpBackend, Solver};
 use crate::mpc::{SolveError, WarmStart};
 use crate::qp::QpSolution;
@@ -98,7 +98,15 @@ where
             // Without soft rows the KKT residual needs only the objective's gradient (the
             // box and the increment rows do not move with the linearisation).
             if N == NUC {
-                match self.gradient_first(&mut run, decrease, tol, hessian_reused, state, reference, params) {
+                match self.gradient_first(
+                    &mut run,
+                    decrease,
+                    tol,
+                    hessian_reused,
+                    state,
+                    reference,
+                    params,
+                ) {
                     Shortcut::Converged => break,
                     Shortcut::Reuse => {
                         hessian_reused = true;
@@ -112,8 +120,14 @@ where
             }
             hessian_reused = false;
         }
-        let point = self.nominal_point();
-        Ok(self.answer(run, true, point, settings.warm_start, state, reference, params))
+        Ok(self.answer(
+            run,
+            AnswerAt::Linearisation,
+            settings.warm_start,
+            state,
+            reference,
+            params,
+        ))
     }
 
     /// Keeps the QP's answer and multipliers; the decrease its step must make.
@@ -158,7 +172,9 @@ where
         }
         let trial = self.moves_of_z();
         run.operations += K::GRADIENT_OPERATIONS;
-        let Ok((f, grad)) = self.kernels.value_and_gradient(&trial, state, reference, params)
+        let Ok((f, grad)) = self
+            .kernels
+            .value_and_gradient(&trial, state, reference, params)
         else {
             return Shortcut::None;
         };
@@ -211,7 +227,7 @@ where
         if !decrease.enough(trial_merit, alpha) {
             linearised = false;
             for _ in 1..30 {
-                alpha = alpha * T::from_f64(0.5);
+                alpha *= T::from_f64(0.5);
                 for j in 0..NC {
                     for i in 0..NU {
                         trial[j][i] = start[j][i] + alpha * (target[j][i] - start[j][i]);

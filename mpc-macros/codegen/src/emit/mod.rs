@@ -146,6 +146,11 @@ pub fn controller(model: &Model) -> syn::Result<TokenStream> {
     })
 }
 
+/// The step's size (operations) up to which it is inlined where the solver calls it. Set
+/// from instruction counts (`scripts/instructions`): inlined, the unicycle's step (RK4, two
+/// sub-steps) saves 2%; the ASR tracker's (RK4, five sub-steps) costs 2.7%.
+const INLINE_STEP_OPERATIONS: usize = 150;
+
 /// The model functions and which of their Jacobian entries are not constants.
 pub struct ModelFunctions {
     /// The declared right-hand side.
@@ -371,6 +376,10 @@ impl ModelFunctions {
             }
         );
         let allow = quote!(#[allow(unused_variables, clippy::all)]);
+        // Inlined where the solver calls them; the step only while it is small, since the
+        // objective's stage loop calls it and a long one is better left a call.
+        let inline = quote!(#[inline]);
+        let inline_step = (self.step.operations <= INLINE_STEP_OPERATIONS).then(|| inline.clone());
         let penalties = self.penalties.iter().enumerate().map(|(j, pf)| {
             let fname = format_ident!("penalty{}", j);
             let (na, nf) = (pf.args.len(), pf.fields);
@@ -392,21 +401,21 @@ impl ModelFunctions {
             let gdoc = format!("Penalty {j}'s value and gradient (what the objective's gradient sums), without its Hessian.");
             quote! {
                 #[doc = #doc]
-                #allow
+                #allow #inline
                 pub fn #fname<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np], e: &[S; #nf]) -> (S, [S; #na], [S; #nh]) {
                     #b
                     (#value, [ #( #grad ),* ], [ #( #hess ),* ])
                 }
 
                 #[doc = #vdoc]
-                #allow
+                #allow #inline
                 pub fn #vname<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np], e: &[S; #nf]) -> S {
                     #vb
                     #vv
                 }
 
                 #[doc = #gdoc]
-                #allow
+                #allow #inline
                 pub fn #gname<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np], e: &[S; #nf]) -> (S, [S; #na]) {
                     #gb
                     (#gv0, [ #( #gvr ),* ])
@@ -421,23 +430,23 @@ impl ModelFunctions {
             pub fn dynamics<S: ::mpc_runtime::Scalar>(x: &[S; #ns], u: &[S; #nu], p: &[S; #np]) -> [S; #ns] #rhs
 
             /// The discrete model over one sample: the declared dynamics, discretised.
-            #allow
+            #allow #inline_step
             pub fn step<S: ::mpc_runtime::Scalar>(x: &[S; #ns], u: &[S; #nu], p: &[S; #np]) -> [S; #ns] #step
 
             /// The declared outputs.
-            #allow
+            #allow #inline
             pub fn outputs<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np]) -> [S; #nout] #outputs
 
             #[doc = #lin_doc]
-            #allow
+            #allow #inline
             pub fn linearize<S: ::mpc_runtime::Scalar>(x: &[S; #ns], u: &[S; #nu], p: &[S; #np]) -> ([S; #ns], [S; #nj]) #lin
 
             #[doc = #obs_doc]
-            #allow
+            #allow #inline
             pub fn observe<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np]) -> ([S; #no], [S; #noj]) #obs
 
             /// The observed quantities alone (what the objective needs).
-            #allow
+            #allow #inline
             pub fn observed<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np]) -> [S; #no] #observed
         }
     }

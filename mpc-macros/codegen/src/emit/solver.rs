@@ -683,7 +683,13 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
         solver: ::mpc_runtime::__private::Solver<T, #kernel_ty<T>, #backend, #nu, #nc, #nuc, #n, #m>,
     };
     let kernel_items = kernels.emit();
-    let constants = controller_constants(model, layout, f, (unroll, cond.operations), factor.as_deref());
+    let constants = controller_constants(
+        model,
+        layout,
+        f,
+        (unroll, cond.operations),
+        factor.as_deref(),
+    );
     let methods = controller_methods(model, layout, &x, unroll);
     let flat = flat_impl(model, layout, f, &x);
     let items = quote! {
@@ -739,7 +745,8 @@ fn controller_constants(
 ) -> TokenStream {
     let name = &model.name;
     let ops = operation_counts(model, layout, f, condensing_operations);
-    let (generated_ops, gradient_ops, objective_ops) = (ops.linearization, ops.gradient, ops.objective);
+    let (generated_ops, gradient_ops, objective_ops) =
+        (ops.linearization, ops.gradient, ops.objective);
     let n = layout.n();
     let factor_const = factor.map(|l_inv| {
         let rows = l_inv.iter().map(|r| quote!([ #( #r ),* ]));
@@ -817,7 +824,10 @@ fn operation_counts(
                 + 2 * (ns * ns + ns * nu + nobs * ns + nobs))
             + 8 * nuc,
         objective: np
-            * (f.step.operations + f.observed.operations + penalties_ops(|pf| &pf.value) + 3 * nobs)
+            * (f.step.operations
+                + f.observed.operations
+                + penalties_ops(|pf| &pf.value)
+                + 3 * nobs)
             + 6 * nuc,
     }
 }
@@ -946,10 +956,11 @@ impl KernelCode<'_> {
         let (ns, np, n) = (x.ns, x.np, x.n);
         let (fields, defaults) = self.workspace();
         let doc = format!("The kernels of [`{name}`]'s problem and their workspace.");
-        let exact = self
-            .layout
-            .exact_hessian
-            .then(|| quote!(const EXACT_HESSIAN: bool = true;));
+        let exact = self.layout.exact_hessian.then(|| {
+            quote!(
+                const EXACT_HESSIAN: bool = true;
+            )
+        });
         let factor = self.factor.then(|| {
             quote! {
                 fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, #n>> {
@@ -1008,7 +1019,12 @@ impl KernelCode<'_> {
         let (layout, f, x) = (self.layout, self.f, self.x);
         let zero = quote!(<T as ::mpc_runtime::Real>::ZERO);
         let (ns, np, nuc, n) = (x.ns, x.np, x.nuc, x.n);
-        let (np1, nj, no, noj) = (np + 1, f.linearize_entries(), layout.observed.len(), f.observe_entries());
+        let (np1, nj, no, noj) = (
+            np + 1,
+            f.linearize_entries(),
+            layout.observed.len(),
+            f.observe_entries(),
+        );
         let mut fields = quote! {
             xbar: [[T; #ns]; #np1],
             jac: [[T; #nj]; #np],
@@ -1034,7 +1050,8 @@ impl KernelCode<'_> {
             defaults.extend(quote!(offset: [#zero; #nsoft],));
         }
         if !self.cond.unrolled {
-            fields.extend(quote!(sens: [[T; #nuc]; #ns], hsum: [[T; #nuc]; #nuc], gsum: [T; #nuc],));
+            fields
+                .extend(quote!(sens: [[T; #nuc]; #ns], hsum: [[T; #nuc]; #nuc], gsum: [T; #nuc],));
             defaults.extend(quote!(sens: [[#zero; #nuc]; #ns], hsum: [[#zero; #nuc]; #nuc], gsum: [#zero; #nuc],));
             if layout.exact_hessian {
                 let pairs = layout.move_pairs();
@@ -1144,9 +1161,9 @@ impl KernelCode<'_> {
             let nh = na * (na + 1) / 2;
             let entries = penalty_entries(model, pf);
             // The exact Hessian takes the penalty's own; Gauss-Newton its semidefinite part.
-            let clip = (!layout.exact_hessian).then(|| {
-                quote!(let hess = ::mpc_runtime::__private::clip_psd::<T, #na, #nh>(&hess);)
-            });
+            let clip = (!layout.exact_hessian).then(
+                || quote!(let hess = ::mpc_runtime::__private::clip_psd::<T, #na, #nh>(&hess);),
+            );
             penalties.extend(quote! {
                 let mut h = [#zero; #nh];
                 let mut g = [#zero; #na];
@@ -1165,6 +1182,7 @@ impl KernelCode<'_> {
         let (stage, moves) = (&self.costs.stage, &self.costs.moves);
         let terminal = Costs::at_terminal(&self.costs.terminal, np);
         quote! {
+            #[inline(always)]
             fn linearize(&mut self, moves: &#moves_ty, #args) -> Result<T, ::mpc_runtime::mpc::SolveError> {
                 let finite = |v: &[T]| v.iter().fold(true, |ok, x| ok & #real::is_finite(*x));
                 let p = params.scalars();
@@ -1201,6 +1219,7 @@ impl KernelCode<'_> {
         let (reference, moves_ty, n, m) = (&x.reference, x.moves(), x.n, x.m);
         let code = &self.cond.per_solve;
         quote! {
+            #[inline(always)]
             fn condense(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, #n, #m>, moves: &#moves_ty, reference: &#reference<T>) {
                 let uref = reference.input.to_array();
                 let uprev = reference.previous_input.to_array();
@@ -1294,6 +1313,7 @@ impl KernelCode<'_> {
             });
         }
         quote! {
+            #[inline(always)]
             fn bounds(&self, qp: &mut ::mpc_runtime::qp::QpProblem<T, #n, #m>, reference: &#reference<T>, params: &#params<T>) {
                 let p = params.scalars();
                 let uprev = reference.previous_input.to_array();
@@ -1370,8 +1390,12 @@ impl KernelCode<'_> {
             });
         }
         let costs = self.costs;
-        let (stage, stage_derivative, moves, moves_gradient) =
-            (&costs.stage, &costs.stage_derivative, &costs.moves, &costs.moves_gradient);
+        let (stage, stage_derivative, moves, moves_gradient) = (
+            &costs.stage,
+            &costs.stage_derivative,
+            &costs.moves,
+            &costs.moves_gradient,
+        );
         let terminal = Costs::at_terminal(&costs.terminal, np);
         let terminal_derivative = Costs::at_terminal(&costs.terminal_derivative, np);
         quote! {
@@ -1491,7 +1515,8 @@ impl KernelCode<'_> {
 /// kernels.
 fn controller_methods(model: &Model, layout: &Layout, x: &Names, unroll: bool) -> TokenStream {
     let (name, kernels, kernels_trait) = (&x.name, &x.kernels, &x.kernels_trait);
-    let (state, input, params, reference, step) = (&x.state, &x.input, &x.params, &x.reference, &x.step);
+    let (state, input, params, reference, step) =
+        (&x.state, &x.input, &x.params, &x.reference, &x.step);
     let (nu, nc, nuc, n, m) = (x.nu, x.nc, x.nuc, x.n, x.m);
     let args = x.arguments();
     let warm_start = super::warm_start(model);
@@ -1557,7 +1582,9 @@ fn controller_methods(model: &Model, layout: &Layout, x: &Names, unroll: bool) -
             pub fn objective_gradient(&mut self, state: &#state<T>, moves: &[[T; #nu]; #nc], reference: &#reference<T>, params: &#params<T>) -> Result<[T; #nuc], ::mpc_runtime::mpc::SolveError> {
                 <#kernels<T> as #kernels_trait>::check(state, reference, params)?;
                 let (_, grad) = <#kernels<T> as #kernels_trait>::value_and_gradient(&mut self.solver.kernels, moves, state, reference, params)?;
-                Ok(::core::array::from_fn(|c| grad[c / #nu][c % #nu]))
+                let mut flat = [<T as ::mpc_runtime::Real>::ZERO; #nuc];
+                flat.copy_from_slice(grad.as_flattened());
+                Ok(flat)
             }
 
             #[doc = #solve_doc]
