@@ -230,82 +230,48 @@ impl AsrReplanner {
         p: &[S; 4usize],
         e: &[S; 3usize],
     ) -> (S, [S; 2usize], [S; 3usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t4: S = p[0usize];
-        let t5: S = p[1usize];
-        let t21: S = e[0usize];
-        let t22: S = e[1usize];
-        let t23: S = e[2usize];
-        let t24: S = t4 * t4;
-        let t25: S = t5 * t24;
-        let t26: S = t0 - t21;
-        let t27: S = t26 * t26;
-        let t28: S = t1 - t22;
-        let t29: S = t28 * t28;
-        let t30: S = t27 + t29;
-        let t33: S = t30 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
-        let t34: S = ::mpc_runtime::Scalar::sqrt(t33);
-        let t35: S = t34 - t23;
-        let t36: S = t35 * t35;
-        let t37: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t36;
-        let t38: S = ::mpc_runtime::Scalar::sqrt(t37);
+        let t4: S = p[0];
+        let t26: S = x[0] - e[0];
+        let t28: S = x[1] - e[1];
+        let t34: S = ::mpc_runtime::Scalar::sqrt(
+            t26 * t26 + t28 * t28 + S::constant(0.0001),
+        );
+        let t35: S = t34 - e[2];
+        let t38: S = ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t35 * t35);
         let t39: S = t35 + t38;
-        let t40: S = t39 * t39;
-        let t43: S = t40 * <S as ::mpc_runtime::Scalar>::constant(0.25);
-        let t44: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t43;
-        let t44_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t44;
-        let t45: S = t25 * t44_inv;
-        let t53: S = t26 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t54: S = t34 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t54_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t54;
-        let t56: S = t35 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t58: S = t38 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t58_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t58;
-        let t61: S = t39 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t67: S = t28 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t44: S = S::constant(0.01) + t39 * t39 * S::constant(0.25);
+        let t44_inv: S = S::constant(1.0) / t44;
+        let t45: S = p[1] * (t4 * t4) * t44_inv;
+        let t53: S = t26 * S::constant(2.0);
+        let t54: S = t34 * S::constant(2.0);
+        let t54_inv: S = S::constant(1.0) / t54;
+        let t56: S = t35 * S::constant(2.0);
+        let t58: S = t38 * S::constant(2.0);
+        let t58_inv: S = S::constant(1.0) / t58;
+        let t61: S = t39 * S::constant(2.0);
+        let t67: S = t28 * S::constant(2.0);
         let t80: S = t54_inv;
-        let t81: S = t56 * t80;
-        let t82: S = t81 * t58_inv;
+        let t82: S = t56 * t80 * t58_inv;
         let t83: S = t80 + t82;
-        let t84: S = t61 * t83;
-        let t85: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t84;
-        let t86: S = t45 * t85;
-        let t87: S = -t86;
-        let t88: S = t87 * t44_inv;
-        let t89: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t80;
-        let t95: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t82;
-        let t100: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t83;
-        let t132: S = t80 * t89;
-        let t133: S = -t132;
-        let t134: S = t133 * t54_inv;
-        let t135: S = t56 * t134;
-        let t136: S = t132 + t135;
-        let t137: S = t82 * t95;
-        let t138: S = t136 - t137;
-        let t139: S = t138 * t58_inv;
-        let t140: S = t134 + t139;
-        let t141: S = t83 * t100;
-        let t142: S = t61 * t140;
-        let t143: S = t141 + t142;
-        let t144: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t143;
+        let t85: S = S::constant(0.25) * (t61 * t83);
+        let t88: S = -(t45 * t85) * t44_inv;
+        let t132: S = t80 * (S::constant(2.0) * t80);
+        let t134: S = -t132 * t54_inv;
         let t145: S = t85 * t88;
-        let t146: S = t45 * t144;
-        let t147: S = t145 + t146;
-        let t148: S = -t147;
-        let t149: S = t148 - t145;
-        let t150: S = t149 * t44_inv;
+        let t150: S = (-(t145
+            + t45
+                * (S::constant(0.25)
+                    * (t83 * (S::constant(2.0) * t83)
+                        + t61
+                            * (t134
+                                + (t132 + t56 * t134 - t82 * (S::constant(2.0) * t82))
+                                    * t58_inv)))) - t145) * t44_inv;
         let t151: S = t53 * t88;
         let t152: S = t67 * t88;
-        let t153: S = t53 * t53;
-        let t154: S = t150 * t153;
-        let t155: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t88;
-        let t156: S = t154 + t155;
-        let t202: S = t53 * t67;
-        let t203: S = t150 * t202;
-        let t204: S = t67 * t67;
-        let t205: S = t150 * t204;
-        let t206: S = t155 + t205;
+        let t155: S = S::constant(2.0) * t88;
+        let t156: S = t150 * (t53 * t53) + t155;
+        let t203: S = t150 * (t53 * t67);
+        let t206: S = t155 + t150 * (t67 * t67);
         (t45, [t151, t152], [t156, t203, t206])
     }
     ///Penalty 0's value alone (what the objective sums).
@@ -316,31 +282,15 @@ impl AsrReplanner {
         p: &[S; 4usize],
         e: &[S; 3usize],
     ) -> S {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t4: S = p[0usize];
-        let t5: S = p[1usize];
-        let t21: S = e[0usize];
-        let t22: S = e[1usize];
-        let t23: S = e[2usize];
-        let t24: S = t4 * t4;
-        let t25: S = t5 * t24;
-        let t26: S = t0 - t21;
-        let t27: S = t26 * t26;
-        let t28: S = t1 - t22;
-        let t29: S = t28 * t28;
-        let t30: S = t27 + t29;
-        let t33: S = t30 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
-        let t34: S = ::mpc_runtime::Scalar::sqrt(t33);
-        let t35: S = t34 - t23;
-        let t36: S = t35 * t35;
-        let t37: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t36;
-        let t38: S = ::mpc_runtime::Scalar::sqrt(t37);
-        let t39: S = t35 + t38;
-        let t40: S = t39 * t39;
-        let t43: S = t40 * <S as ::mpc_runtime::Scalar>::constant(0.25);
-        let t44: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t43;
-        let t45: S = t25 / t44;
+        let t4: S = p[0];
+        let t26: S = x[0] - e[0];
+        let t28: S = x[1] - e[1];
+        let t35: S = ::mpc_runtime::Scalar::sqrt(
+            t26 * t26 + t28 * t28 + S::constant(0.0001),
+        ) - e[2];
+        let t39: S = t35 + ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t35 * t35);
+        let t45: S = p[1] * (t4 * t4)
+            / (S::constant(0.01) + t39 * t39 * S::constant(0.25));
         t45
     }
     ///Penalty 0's value and gradient (what the objective's gradient sums), without its Hessian.
@@ -351,49 +301,26 @@ impl AsrReplanner {
         p: &[S; 4usize],
         e: &[S; 3usize],
     ) -> (S, [S; 2usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t4: S = p[0usize];
-        let t5: S = p[1usize];
-        let t21: S = e[0usize];
-        let t22: S = e[1usize];
-        let t23: S = e[2usize];
-        let t24: S = t4 * t4;
-        let t25: S = t5 * t24;
-        let t26: S = t0 - t21;
-        let t27: S = t26 * t26;
-        let t28: S = t1 - t22;
-        let t29: S = t28 * t28;
-        let t30: S = t27 + t29;
-        let t33: S = t30 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
-        let t34: S = ::mpc_runtime::Scalar::sqrt(t33);
-        let t35: S = t34 - t23;
-        let t36: S = t35 * t35;
-        let t37: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t36;
-        let t38: S = ::mpc_runtime::Scalar::sqrt(t37);
+        let t4: S = p[0];
+        let t26: S = x[0] - e[0];
+        let t28: S = x[1] - e[1];
+        let t34: S = ::mpc_runtime::Scalar::sqrt(
+            t26 * t26 + t28 * t28 + S::constant(0.0001),
+        );
+        let t35: S = t34 - e[2];
+        let t38: S = ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t35 * t35);
         let t39: S = t35 + t38;
-        let t40: S = t39 * t39;
-        let t43: S = t40 * <S as ::mpc_runtime::Scalar>::constant(0.25);
-        let t44: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t43;
-        let t44_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t44;
-        let t45: S = t25 * t44_inv;
-        let t53: S = t26 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t54: S = t34 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t56: S = t35 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t58: S = t38 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t61: S = t39 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t67: S = t28 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t80: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t54;
-        let t81: S = t56 * t80;
-        let t82: S = t81 / t58;
-        let t83: S = t80 + t82;
-        let t84: S = t61 * t83;
-        let t85: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t84;
-        let t86: S = t45 * t85;
-        let t87: S = -t86;
-        let t88: S = t87 * t44_inv;
-        let t151: S = t53 * t88;
-        let t152: S = t67 * t88;
+        let t44: S = S::constant(0.01) + t39 * t39 * S::constant(0.25);
+        let t44_inv: S = S::constant(1.0) / t44;
+        let t45: S = p[1] * (t4 * t4) * t44_inv;
+        let t80: S = S::constant(1.0) / (t34 * S::constant(2.0));
+        let t88: S = -(t45
+            * (S::constant(0.25)
+                * (t39 * S::constant(2.0)
+                    * (t80 + t35 * S::constant(2.0) * t80 / (t38 * S::constant(2.0))))))
+            * t44_inv;
+        let t151: S = t26 * S::constant(2.0) * t88;
+        let t152: S = t28 * S::constant(2.0) * t88;
         (t45, [t151, t152])
     }
     ///The declared continuous dynamics: `x' = f(x, u, p)`.
@@ -403,17 +330,11 @@ impl AsrReplanner {
         u: &[S; 1usize],
         p: &[S; 4usize],
     ) -> [S; 3usize] {
-        let t2: S = x[2usize];
-        let t3: S = u[0usize];
-        let t4: S = p[0usize];
-        let t6: S = p[2usize];
-        let t7: S = p[3usize];
-        let t8: S = ::mpc_runtime::Scalar::cos(t2);
-        let t9: S = t4 * t8;
-        let t10: S = t6 + t9;
-        let t11: S = ::mpc_runtime::Scalar::sin(t2);
-        let t12: S = t4 * t11;
-        let t13: S = t7 + t12;
+        let t2: S = x[2];
+        let t3: S = u[0];
+        let t4: S = p[0];
+        let t10: S = p[2] + t4 * ::mpc_runtime::Scalar::cos(t2);
+        let t13: S = p[3] + t4 * ::mpc_runtime::Scalar::sin(t2);
         [t10, t13, t3]
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
@@ -424,25 +345,13 @@ impl AsrReplanner {
         u: &[S; 1usize],
         p: &[S; 4usize],
     ) -> [S; 3usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t3: S = u[0usize];
-        let t4: S = p[0usize];
-        let t6: S = p[2usize];
-        let t7: S = p[3usize];
-        let t8: S = ::mpc_runtime::Scalar::cos(t2);
-        let t9: S = t4 * t8;
-        let t10: S = t6 + t9;
-        let t11: S = ::mpc_runtime::Scalar::sin(t2);
-        let t12: S = t4 * t11;
-        let t13: S = t7 + t12;
-        let t15: S = t10 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t16: S = t0 + t15;
-        let t17: S = t13 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t18: S = t1 + t17;
-        let t19: S = t3 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t20: S = t2 + t19;
+        let t2: S = x[2];
+        let t4: S = p[0];
+        let t16: S = x[0]
+            + (p[2] + t4 * ::mpc_runtime::Scalar::cos(t2)) * S::constant(0.05);
+        let t18: S = x[1]
+            + (p[3] + t4 * ::mpc_runtime::Scalar::sin(t2)) * S::constant(0.05);
+        let t20: S = t2 + u[0] * S::constant(0.05);
         [t16, t18, t20]
     }
     /// The declared outputs.
@@ -462,32 +371,17 @@ impl AsrReplanner {
         u: &[S; 1usize],
         p: &[S; 4usize],
     ) -> ([S; 3usize], [S; 4usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t3: S = u[0usize];
-        let t4: S = p[0usize];
-        let t6: S = p[2usize];
-        let t7: S = p[3usize];
+        let t2: S = x[2];
+        let t4: S = p[0];
         let t8: S = ::mpc_runtime::Scalar::cos(t2);
         let t9: S = t4 * t8;
-        let t10: S = t6 + t9;
         let t11: S = ::mpc_runtime::Scalar::sin(t2);
-        let t12: S = t4 * t11;
-        let t13: S = t7 + t12;
-        let t15: S = t10 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t16: S = t0 + t15;
-        let t17: S = t13 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t18: S = t1 + t17;
-        let t19: S = t3 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t20: S = t2 + t19;
-        let t48: S = -t11;
-        let t49: S = t4 * t48;
-        let t50: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t49;
-        let t51: S = t9 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t77: S = -t8;
-        let t78: S = t4 * t77;
-        let t79: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t78;
+        let t16: S = x[0] + (p[2] + t9) * S::constant(0.05);
+        let t18: S = x[1] + (p[3] + t4 * t11) * S::constant(0.05);
+        let t20: S = t2 + u[0] * S::constant(0.05);
+        let t50: S = S::constant(0.05) * (t4 * -t11);
+        let t51: S = t9 * S::constant(0.05);
+        let t79: S = S::constant(0.05) * (t4 * -t8);
         ([t16, t18, t20], [t50, t51, t79, t50])
     }
     ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
@@ -497,9 +391,9 @@ impl AsrReplanner {
         x: &[S; 3usize],
         p: &[S; 4usize],
     ) -> ([S; 3usize], [S; 0usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
+        let t0: S = x[0];
+        let t1: S = x[1];
+        let t2: S = x[2];
         ([t0, t1, t2], [])
     }
     /// The observed quantities alone (what the objective needs).
@@ -509,9 +403,9 @@ impl AsrReplanner {
         x: &[S; 3usize],
         p: &[S; 4usize],
     ) -> [S; 3usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
+        let t0: S = x[0];
+        let t1: S = x[1];
+        let t2: S = x[2];
         [t0, t1, t2]
     }
 }
@@ -666,11 +560,11 @@ for AsrReplannerKernels<T> {
             finite_model = finite_model & finite(&next) & finite(&obs)
                 & finite(&obs_jac);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let e = obs[2usize] - reference.track[k][2usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(0.5) * e * e;
+            cost += T::constant(0.5) * e * e;
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             let mut h = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
@@ -694,9 +588,7 @@ for AsrReplannerKernels<T> {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
         }
         if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -713,1690 +605,559 @@ for AsrReplannerKernels<T> {
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         {
-            let c0: T = moves[0usize][0usize];
-            let c1: T = moves[1usize][0usize];
-            let c2: T = uref[0usize];
-            let c7: T = c2 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c8: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.2);
-            let c9: T = c7 + c8;
-            let c10: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.2);
-            let c11: T = c7 + c10;
-            let c18: T = self.obs[0usize][2usize];
-            let c21: T = reference.track[0usize][2usize];
-            let c34: T = c18 - c21;
-            let c35: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c34;
-            let c36: T = c9 + c35;
-            let c43: T = self.jac[1usize][0usize];
-            let c44: T = self.jac[1usize][1usize];
-            let c45: T = self.obs[1usize][0usize];
-            let c46: T = self.obs[1usize][1usize];
-            let c47: T = self.obs[1usize][2usize];
-            let c48: T = reference.track[1usize][0usize];
-            let c49: T = reference.track[1usize][1usize];
-            let c50: T = reference.track[1usize][2usize];
-            let c51: T = self.jac[1usize][2usize];
-            let c52: T = self.jac[1usize][3usize];
-            let c53: T = self.pen0_h[1usize][0usize];
-            let c54: T = self.pen0_h[1usize][1usize];
-            let c55: T = self.pen0_h[1usize][2usize];
-            let c56: T = self.pen0_g[1usize][0usize];
-            let c57: T = self.pen0_g[1usize][1usize];
-            let c58: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c43;
-            let c59: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c44;
-            let c67: T = c45 - c48;
-            let c68: T = c43 * c67;
-            let c69: T = c36 + c68;
-            let c70: T = c43 * c58;
-            let c71: T = <T as ::mpc_runtime::Scalar>::constant(0.2025) + c70;
-            let c72: T = c46 - c49;
-            let c73: T = c44 * c72;
-            let c74: T = c69 + c73;
-            let c75: T = c44 * c59;
-            let c76: T = c71 + c75;
-            let c77: T = c47 - c50;
-            let c78: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c77;
-            let c79: T = c74 + c78;
-            let c80: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                + c76;
-            let c81: T = c11 + c78;
-            let c82: T = c53 * c58;
-            let c83: T = c54 * c59;
-            let c84: T = c82 + c83;
-            let c85: T = c54 * c58;
-            let c86: T = c55 * c59;
-            let c87: T = c85 + c86;
-            let c88: T = c56 * c58;
-            let c89: T = c79 + c88;
-            let c90: T = c57 * c59;
-            let c91: T = c89 + c90;
-            let c92: T = c58 * c84;
-            let c93: T = c80 + c92;
-            let c94: T = c59 * c87;
-            let c95: T = c93 + c94;
-            let c97: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                * c51;
-            let c99: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                * c52;
-            let c100: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c67;
-            let c101: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c72;
-            let c102: T = c56 + c100;
-            let c103: T = c57 + c101;
-            let c104: T = c97 * c102;
-            let c105: T = c99 * c103;
-            let c106: T = c104 + c105;
-            let c107: T = c95 + c106;
-            let c108: T = self.jac[2usize][0usize];
-            let c109: T = self.jac[2usize][1usize];
-            let c110: T = self.obs[2usize][0usize];
-            let c111: T = self.obs[2usize][1usize];
-            let c112: T = self.obs[2usize][2usize];
-            let c113: T = reference.track[2usize][0usize];
-            let c114: T = reference.track[2usize][1usize];
-            let c115: T = reference.track[2usize][2usize];
-            let c116: T = self.jac[2usize][2usize];
-            let c117: T = self.jac[2usize][3usize];
-            let c118: T = self.pen0_h[2usize][0usize];
-            let c119: T = self.pen0_h[2usize][1usize];
-            let c120: T = self.pen0_h[2usize][2usize];
-            let c121: T = self.pen0_g[2usize][0usize];
-            let c122: T = self.pen0_g[2usize][1usize];
-            let c123: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c108;
+            let c7: T = uref[0] * T::constant(-0.2);
+            let c43: T = self.jac[1][0];
+            let c44: T = self.jac[1][1];
+            let c54: T = self.pen0_h[1][1];
+            let c56: T = self.pen0_g[1][0];
+            let c57: T = self.pen0_g[1][1];
+            let c58: T = T::constant(0.05) * c43;
+            let c59: T = T::constant(0.05) * c44;
+            let c67: T = self.obs[1][0] - reference.track[1][0];
+            let c72: T = self.obs[1][1] - reference.track[1][1];
+            let c78: T = T::constant(0.05) * (self.obs[1][2] - reference.track[1][2]);
+            let c97: T = T::constant(0.0025000000000000005) * self.jac[1][2];
+            let c99: T = T::constant(0.0025000000000000005) * self.jac[1][3];
+            let c108: T = self.jac[2][0];
+            let c109: T = self.jac[2][1];
+            let c118: T = self.pen0_h[2][0];
+            let c119: T = self.pen0_h[2][1];
+            let c120: T = self.pen0_h[2][2];
+            let c121: T = self.pen0_g[2][0];
+            let c122: T = self.pen0_g[2][1];
+            let c123: T = T::constant(0.05) * c108;
             let c124: T = c58 + c123;
-            let c125: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c109;
+            let c125: T = T::constant(0.05) * c109;
             let c126: T = c59 + c125;
-            let c139: T = c110 - c113;
-            let c140: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c124;
-            let c141: T = c139 * c140;
-            let c142: T = c91 + c141;
-            let c143: T = c124 * c140;
-            let c144: T = c107 + c143;
-            let c145: T = c108 * c139;
-            let c146: T = c81 + c145;
-            let c147: T = c108 * c124;
-            let c148: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                + c147;
-            let c149: T = c108 * c123;
-            let c150: T = <T as ::mpc_runtime::Scalar>::constant(0.2025) + c149;
-            let c151: T = c111 - c114;
-            let c152: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c126;
-            let c153: T = c151 * c152;
-            let c154: T = c142 + c153;
-            let c155: T = c126 * c152;
-            let c156: T = c144 + c155;
-            let c157: T = c109 * c151;
-            let c158: T = c146 + c157;
-            let c159: T = c109 * c126;
-            let c160: T = c148 + c159;
-            let c161: T = c109 * c125;
-            let c162: T = c150 + c161;
-            let c163: T = c112 - c115;
-            let c164: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c163;
-            let c165: T = c154 + c164;
-            let c166: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                + c156;
-            let c167: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c163;
-            let c168: T = c158 + c167;
-            let c170: T = c160
-                + <T as ::mpc_runtime::Scalar>::constant(0.005000000000000001);
-            let c172: T = c162
-                + <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002);
-            let c173: T = c118 * c124;
-            let c174: T = c119 * c126;
-            let c175: T = c173 + c174;
-            let c176: T = c118 * c123;
-            let c177: T = c119 * c125;
-            let c178: T = c176 + c177;
-            let c179: T = c119 * c124;
-            let c180: T = c120 * c126;
-            let c181: T = c179 + c180;
-            let c182: T = c119 * c123;
-            let c183: T = c120 * c125;
-            let c184: T = c182 + c183;
-            let c185: T = c121 * c124;
-            let c186: T = c165 + c185;
-            let c187: T = c122 * c126;
-            let c188: T = c186 + c187;
-            let c189: T = c124 * c175;
-            let c190: T = c166 + c189;
-            let c191: T = c126 * c181;
-            let c192: T = c190 + c191;
-            let c193: T = c121 * c123;
-            let c194: T = c168 + c193;
-            let c195: T = c122 * c125;
-            let c196: T = c194 + c195;
-            let c197: T = c123 * c175;
-            let c198: T = c170 + c197;
-            let c199: T = c125 * c181;
-            let c200: T = c198 + c199;
-            let c201: T = c123 * c178;
-            let c202: T = c172 + c201;
-            let c203: T = c125 * c184;
-            let c204: T = c202 + c203;
-            let c206: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                * c116;
+            let c139: T = self.obs[2][0] - reference.track[2][0];
+            let c140: T = T::constant(20.0) * c124;
+            let c151: T = self.obs[2][1] - reference.track[2][1];
+            let c152: T = T::constant(20.0) * c126;
+            let c163: T = self.obs[2][2] - reference.track[2][2];
+            let c175: T = c118 * c124 + c119 * c126;
+            let c181: T = c119 * c124 + c120 * c126;
+            let c206: T = T::constant(0.0025000000000000005) * self.jac[2][2];
             let c207: T = c97 + c206;
-            let c209: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                * c117;
+            let c209: T = T::constant(0.0025000000000000005) * self.jac[2][3];
             let c210: T = c99 + c209;
-            let c211: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c139;
-            let c212: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c151;
-            let c213: T = c121 + c211;
-            let c214: T = c122 + c212;
-            let c215: T = c207 * c213;
-            let c216: T = c210 * c214;
-            let c217: T = c215 + c216;
-            let c218: T = c206 * c213;
-            let c219: T = c209 * c214;
-            let c220: T = c218 + c219;
-            let c221: T = c192 + c217;
-            let c222: T = c200 + c220;
-            let c223: T = c204 + c220;
-            let c224: T = self.jac[3usize][0usize];
-            let c225: T = self.jac[3usize][1usize];
-            let c226: T = self.obs[3usize][0usize];
-            let c227: T = self.obs[3usize][1usize];
-            let c228: T = self.obs[3usize][2usize];
-            let c229: T = reference.track[3usize][0usize];
-            let c230: T = reference.track[3usize][1usize];
-            let c231: T = reference.track[3usize][2usize];
-            let c232: T = self.jac[3usize][2usize];
-            let c233: T = self.jac[3usize][3usize];
-            let c234: T = self.pen0_h[3usize][0usize];
-            let c235: T = self.pen0_h[3usize][1usize];
-            let c236: T = self.pen0_h[3usize][2usize];
-            let c237: T = self.pen0_g[3usize][0usize];
-            let c238: T = self.pen0_g[3usize][1usize];
-            let c239: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c224;
-            let c240: T = c124 + c239;
-            let c241: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c224;
-            let c242: T = c123 + c241;
-            let c243: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c225;
-            let c244: T = c126 + c243;
-            let c245: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c225;
-            let c246: T = c125 + c245;
-            let c259: T = c226 - c229;
-            let c260: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c240;
-            let c261: T = c259 * c260;
-            let c262: T = c188 + c261;
-            let c263: T = c240 * c260;
-            let c264: T = c221 + c263;
-            let c265: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c242;
-            let c266: T = c259 * c265;
-            let c267: T = c196 + c266;
-            let c268: T = c240 * c265;
-            let c269: T = c222 + c268;
-            let c270: T = c242 * c265;
-            let c271: T = c223 + c270;
-            let c272: T = c227 - c230;
-            let c273: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c244;
-            let c274: T = c272 * c273;
-            let c275: T = c262 + c274;
-            let c276: T = c244 * c273;
-            let c277: T = c264 + c276;
-            let c278: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c246;
-            let c279: T = c272 * c278;
-            let c280: T = c267 + c279;
-            let c281: T = c244 * c278;
-            let c282: T = c269 + c281;
-            let c283: T = c246 * c278;
-            let c284: T = c271 + c283;
-            let c285: T = c228 - c231;
-            let c286: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c285;
-            let c287: T = c275 + c286;
-            let c288: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                + c277;
-            let c289: T = <T as ::mpc_runtime::Scalar>::constant(0.15000000000000002)
-                * c285;
-            let c290: T = c280 + c289;
-            let c292: T = c282
-                + <T as ::mpc_runtime::Scalar>::constant(0.0075000000000000015);
-            let c294: T = c284
-                + <T as ::mpc_runtime::Scalar>::constant(0.022500000000000006);
-            let c295: T = c234 * c240;
-            let c296: T = c235 * c244;
-            let c297: T = c295 + c296;
-            let c298: T = c234 * c242;
-            let c299: T = c235 * c246;
-            let c300: T = c298 + c299;
-            let c301: T = c235 * c240;
-            let c302: T = c236 * c244;
-            let c303: T = c301 + c302;
-            let c304: T = c235 * c242;
-            let c305: T = c236 * c246;
-            let c306: T = c304 + c305;
-            let c307: T = c237 * c240;
-            let c308: T = c287 + c307;
-            let c309: T = c238 * c244;
-            let c310: T = c308 + c309;
-            let c311: T = c240 * c297;
-            let c312: T = c288 + c311;
-            let c313: T = c244 * c303;
-            let c314: T = c312 + c313;
-            let c315: T = c237 * c242;
-            let c316: T = c290 + c315;
-            let c317: T = c238 * c246;
-            let c318: T = c316 + c317;
-            let c319: T = c242 * c297;
-            let c320: T = c292 + c319;
-            let c321: T = c246 * c303;
-            let c322: T = c320 + c321;
-            let c323: T = c242 * c300;
-            let c324: T = c294 + c323;
-            let c325: T = c246 * c306;
-            let c326: T = c324 + c325;
-            let c329: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                * c232;
-            let c330: T = c207 + c329;
-            let c331: T = <T as ::mpc_runtime::Scalar>::constant(0.005000000000000001)
-                * c232;
-            let c332: T = c206 + c331;
-            let c333: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                * c232;
-            let c334: T = c206 + c333;
-            let c337: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                * c233;
-            let c338: T = c210 + c337;
-            let c339: T = <T as ::mpc_runtime::Scalar>::constant(0.005000000000000001)
-                * c233;
-            let c340: T = c209 + c339;
-            let c341: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                * c233;
-            let c342: T = c209 + c341;
-            let c343: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c259;
-            let c344: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c272;
-            let c345: T = c237 + c343;
-            let c346: T = c238 + c344;
-            let c347: T = c330 * c345;
-            let c348: T = c338 * c346;
-            let c349: T = c347 + c348;
-            let c350: T = c332 * c345;
-            let c351: T = c340 * c346;
-            let c352: T = c350 + c351;
-            let c353: T = c334 * c345;
-            let c354: T = c342 * c346;
-            let c355: T = c353 + c354;
-            let c356: T = c314 + c349;
-            let c357: T = c322 + c352;
-            let c358: T = c326 + c355;
-            let c359: T = self.jac[4usize][0usize];
-            let c360: T = self.jac[4usize][1usize];
-            let c361: T = self.obs[4usize][0usize];
-            let c362: T = self.obs[4usize][1usize];
-            let c363: T = self.obs[4usize][2usize];
-            let c364: T = reference.track[4usize][0usize];
-            let c365: T = reference.track[4usize][1usize];
-            let c366: T = reference.track[4usize][2usize];
-            let c367: T = self.jac[4usize][2usize];
-            let c368: T = self.jac[4usize][3usize];
-            let c369: T = self.pen0_h[4usize][0usize];
-            let c370: T = self.pen0_h[4usize][1usize];
-            let c371: T = self.pen0_h[4usize][2usize];
-            let c372: T = self.pen0_g[4usize][0usize];
-            let c373: T = self.pen0_g[4usize][1usize];
-            let c374: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c359;
-            let c375: T = c240 + c374;
-            let c376: T = <T as ::mpc_runtime::Scalar>::constant(0.15000000000000002)
-                * c359;
-            let c377: T = c242 + c376;
-            let c378: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c360;
-            let c379: T = c244 + c378;
-            let c380: T = <T as ::mpc_runtime::Scalar>::constant(0.15000000000000002)
-                * c360;
-            let c381: T = c246 + c380;
-            let c392: T = c361 - c364;
-            let c393: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c375;
-            let c394: T = c392 * c393;
-            let c395: T = c310 + c394;
-            let c396: T = c375 * c393;
-            let c397: T = c356 + c396;
-            let c398: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c377;
-            let c399: T = c392 * c398;
-            let c400: T = c318 + c399;
-            let c401: T = c375 * c398;
-            let c402: T = c357 + c401;
-            let c403: T = c377 * c398;
-            let c404: T = c358 + c403;
-            let c405: T = c362 - c365;
-            let c406: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c379;
-            let c407: T = c405 * c406;
-            let c408: T = c395 + c407;
-            let c409: T = c379 * c406;
-            let c410: T = c397 + c409;
-            let c411: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c381;
-            let c412: T = c405 * c411;
-            let c413: T = c400 + c412;
-            let c414: T = c379 * c411;
-            let c415: T = c402 + c414;
-            let c416: T = c381 * c411;
-            let c417: T = c404 + c416;
-            let c418: T = c363 - c366;
-            let c419: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c418;
-            let c420: T = c408 + c419;
-            let c421: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                + c410;
-            let c422: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c418;
-            let c423: T = c413 + c422;
-            let c424: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c415;
-            let c426: T = c417
-                + <T as ::mpc_runtime::Scalar>::constant(0.04000000000000001);
-            let c427: T = c369 * c375;
-            let c428: T = c370 * c379;
-            let c429: T = c427 + c428;
-            let c430: T = c369 * c377;
-            let c431: T = c370 * c381;
-            let c432: T = c430 + c431;
-            let c433: T = c370 * c375;
-            let c434: T = c371 * c379;
-            let c435: T = c433 + c434;
-            let c436: T = c370 * c377;
-            let c437: T = c371 * c381;
-            let c438: T = c436 + c437;
-            let c439: T = c372 * c375;
-            let c440: T = c420 + c439;
-            let c441: T = c373 * c379;
-            let c442: T = c440 + c441;
-            let c443: T = c375 * c429;
-            let c444: T = c421 + c443;
-            let c445: T = c379 * c435;
-            let c446: T = c444 + c445;
-            let c447: T = c372 * c377;
-            let c448: T = c423 + c447;
-            let c449: T = c373 * c381;
-            let c450: T = c448 + c449;
-            let c451: T = c377 * c429;
-            let c452: T = c424 + c451;
-            let c453: T = c381 * c435;
-            let c454: T = c452 + c453;
-            let c455: T = c377 * c432;
-            let c456: T = c426 + c455;
-            let c457: T = c381 * c438;
-            let c458: T = c456 + c457;
-            let c461: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                * c367;
-            let c462: T = c330 + c461;
-            let c463: T = <T as ::mpc_runtime::Scalar>::constant(0.0075000000000000015)
-                * c367;
-            let c464: T = c332 + c463;
-            let c465: T = <T as ::mpc_runtime::Scalar>::constant(0.022500000000000006)
-                * c367;
-            let c466: T = c334 + c465;
-            let c469: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                * c368;
-            let c470: T = c338 + c469;
-            let c471: T = <T as ::mpc_runtime::Scalar>::constant(0.0075000000000000015)
-                * c368;
-            let c472: T = c340 + c471;
-            let c473: T = <T as ::mpc_runtime::Scalar>::constant(0.022500000000000006)
-                * c368;
-            let c474: T = c342 + c473;
-            let c475: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c392;
-            let c476: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c405;
-            let c477: T = c372 + c475;
-            let c478: T = c373 + c476;
-            let c479: T = c462 * c477;
-            let c480: T = c470 * c478;
-            let c481: T = c479 + c480;
-            let c482: T = c464 * c477;
-            let c483: T = c472 * c478;
-            let c484: T = c482 + c483;
-            let c485: T = c466 * c477;
-            let c486: T = c474 * c478;
-            let c487: T = c485 + c486;
-            let c488: T = c446 + c481;
-            let c489: T = c454 + c484;
-            let c490: T = c458 + c487;
-            let c491: T = self.jac[5usize][0usize];
-            let c492: T = self.jac[5usize][1usize];
-            let c493: T = self.obs[5usize][0usize];
-            let c494: T = self.obs[5usize][1usize];
-            let c495: T = self.obs[5usize][2usize];
-            let c496: T = reference.track[5usize][0usize];
-            let c497: T = reference.track[5usize][1usize];
-            let c498: T = reference.track[5usize][2usize];
-            let c499: T = self.jac[5usize][2usize];
-            let c500: T = self.jac[5usize][3usize];
-            let c501: T = self.pen0_h[5usize][0usize];
-            let c502: T = self.pen0_h[5usize][1usize];
-            let c503: T = self.pen0_h[5usize][2usize];
-            let c504: T = self.pen0_g[5usize][0usize];
-            let c505: T = self.pen0_g[5usize][1usize];
-            let c506: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c491;
-            let c507: T = c375 + c506;
-            let c508: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c491;
-            let c509: T = c377 + c508;
-            let c510: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c492;
-            let c511: T = c379 + c510;
-            let c512: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c492;
-            let c513: T = c381 + c512;
-            let c526: T = c493 - c496;
-            let c527: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c507;
-            let c528: T = c526 * c527;
-            let c529: T = c442 + c528;
-            let c530: T = c507 * c527;
-            let c531: T = c488 + c530;
-            let c532: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c509;
-            let c533: T = c526 * c532;
-            let c534: T = c450 + c533;
-            let c535: T = c507 * c532;
-            let c536: T = c489 + c535;
-            let c537: T = c509 * c532;
-            let c538: T = c490 + c537;
-            let c539: T = c494 - c497;
-            let c540: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c511;
-            let c541: T = c539 * c540;
-            let c542: T = c529 + c541;
-            let c543: T = c511 * c540;
-            let c544: T = c531 + c543;
-            let c545: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c513;
-            let c546: T = c539 * c545;
-            let c547: T = c534 + c546;
-            let c548: T = c511 * c545;
-            let c549: T = c536 + c548;
-            let c550: T = c513 * c545;
-            let c551: T = c538 + c550;
-            let c552: T = c495 - c498;
-            let c553: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c552;
-            let c554: T = c542 + c553;
-            let c555: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                + c544;
-            let c556: T = <T as ::mpc_runtime::Scalar>::constant(0.25) * c552;
-            let c557: T = c547 + c556;
-            let c559: T = c549 + <T as ::mpc_runtime::Scalar>::constant(0.0125);
-            let c561: T = c551 + <T as ::mpc_runtime::Scalar>::constant(0.0625);
-            let c562: T = c501 * c507;
-            let c563: T = c502 * c511;
-            let c564: T = c562 + c563;
-            let c565: T = c501 * c509;
-            let c566: T = c502 * c513;
-            let c567: T = c565 + c566;
-            let c568: T = c502 * c507;
-            let c569: T = c503 * c511;
-            let c570: T = c568 + c569;
-            let c571: T = c502 * c509;
-            let c572: T = c503 * c513;
-            let c573: T = c571 + c572;
-            let c574: T = c504 * c507;
-            let c575: T = c554 + c574;
-            let c576: T = c505 * c511;
-            let c577: T = c575 + c576;
-            let c578: T = c507 * c564;
-            let c579: T = c555 + c578;
-            let c580: T = c511 * c570;
-            let c581: T = c579 + c580;
-            let c582: T = c504 * c509;
-            let c583: T = c557 + c582;
-            let c584: T = c505 * c513;
-            let c585: T = c583 + c584;
-            let c586: T = c509 * c564;
-            let c587: T = c559 + c586;
-            let c588: T = c513 * c570;
-            let c589: T = c587 + c588;
-            let c590: T = c509 * c567;
-            let c591: T = c561 + c590;
-            let c592: T = c513 * c573;
-            let c593: T = c591 + c592;
-            let c596: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                * c499;
-            let c597: T = c462 + c596;
-            let c598: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                * c499;
-            let c599: T = c464 + c598;
-            let c600: T = <T as ::mpc_runtime::Scalar>::constant(0.04000000000000001)
-                * c499;
-            let c601: T = c466 + c600;
-            let c604: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                * c500;
-            let c605: T = c470 + c604;
-            let c606: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                * c500;
-            let c607: T = c472 + c606;
-            let c608: T = <T as ::mpc_runtime::Scalar>::constant(0.04000000000000001)
-                * c500;
-            let c609: T = c474 + c608;
-            let c610: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c526;
-            let c611: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c539;
-            let c612: T = c504 + c610;
-            let c613: T = c505 + c611;
-            let c614: T = c597 * c612;
-            let c615: T = c605 * c613;
-            let c616: T = c614 + c615;
-            let c617: T = c599 * c612;
-            let c618: T = c607 * c613;
-            let c619: T = c617 + c618;
-            let c620: T = c601 * c612;
-            let c621: T = c609 * c613;
-            let c622: T = c620 + c621;
-            let c623: T = c581 + c616;
-            let c624: T = c589 + c619;
-            let c625: T = c593 + c622;
-            let c626: T = self.jac[6usize][0usize];
-            let c627: T = self.jac[6usize][1usize];
-            let c628: T = self.obs[6usize][0usize];
-            let c629: T = self.obs[6usize][1usize];
-            let c630: T = self.obs[6usize][2usize];
-            let c631: T = reference.track[6usize][0usize];
-            let c632: T = reference.track[6usize][1usize];
-            let c633: T = reference.track[6usize][2usize];
-            let c634: T = self.jac[6usize][2usize];
-            let c635: T = self.jac[6usize][3usize];
-            let c636: T = self.pen0_h[6usize][0usize];
-            let c637: T = self.pen0_h[6usize][1usize];
-            let c638: T = self.pen0_h[6usize][2usize];
-            let c639: T = self.pen0_g[6usize][0usize];
-            let c640: T = self.pen0_g[6usize][1usize];
-            let c641: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c626;
-            let c642: T = c507 + c641;
-            let c643: T = <T as ::mpc_runtime::Scalar>::constant(0.25) * c626;
-            let c644: T = c509 + c643;
-            let c645: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c627;
-            let c646: T = c511 + c645;
-            let c647: T = <T as ::mpc_runtime::Scalar>::constant(0.25) * c627;
-            let c648: T = c513 + c647;
-            let c661: T = c628 - c631;
-            let c662: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c642;
-            let c663: T = c661 * c662;
-            let c664: T = c577 + c663;
-            let c665: T = c642 * c662;
-            let c666: T = c623 + c665;
-            let c667: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c644;
-            let c668: T = c661 * c667;
-            let c669: T = c585 + c668;
-            let c670: T = c642 * c667;
-            let c671: T = c624 + c670;
-            let c672: T = c644 * c667;
-            let c673: T = c625 + c672;
-            let c674: T = c629 - c632;
-            let c675: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c646;
-            let c676: T = c674 * c675;
-            let c677: T = c664 + c676;
-            let c678: T = c646 * c675;
-            let c679: T = c666 + c678;
-            let c680: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c648;
-            let c681: T = c674 * c680;
-            let c682: T = c669 + c681;
-            let c683: T = c646 * c680;
-            let c684: T = c671 + c683;
-            let c685: T = c648 * c680;
-            let c686: T = c673 + c685;
-            let c687: T = c630 - c633;
-            let c688: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c687;
-            let c689: T = c677 + c688;
-            let c690: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                + c679;
-            let c691: T = <T as ::mpc_runtime::Scalar>::constant(0.3) * c687;
-            let c692: T = c682 + c691;
-            let c694: T = c684 + <T as ::mpc_runtime::Scalar>::constant(0.015);
-            let c696: T = c686 + <T as ::mpc_runtime::Scalar>::constant(0.09);
-            let c697: T = c636 * c642;
-            let c698: T = c637 * c646;
-            let c699: T = c697 + c698;
-            let c700: T = c636 * c644;
-            let c701: T = c637 * c648;
-            let c702: T = c700 + c701;
-            let c703: T = c637 * c642;
-            let c704: T = c638 * c646;
-            let c705: T = c703 + c704;
-            let c706: T = c637 * c644;
-            let c707: T = c638 * c648;
-            let c708: T = c706 + c707;
-            let c709: T = c639 * c642;
-            let c710: T = c689 + c709;
-            let c711: T = c640 * c646;
-            let c712: T = c710 + c711;
-            let c713: T = c642 * c699;
-            let c714: T = c690 + c713;
-            let c715: T = c646 * c705;
-            let c716: T = c714 + c715;
-            let c717: T = c639 * c644;
-            let c718: T = c692 + c717;
-            let c719: T = c640 * c648;
-            let c720: T = c718 + c719;
-            let c721: T = c644 * c699;
-            let c722: T = c694 + c721;
-            let c723: T = c648 * c705;
-            let c724: T = c722 + c723;
-            let c725: T = c644 * c702;
-            let c726: T = c696 + c725;
-            let c727: T = c648 * c708;
-            let c728: T = c726 + c727;
-            let c731: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                * c634;
-            let c732: T = c597 + c731;
-            let c733: T = <T as ::mpc_runtime::Scalar>::constant(0.0125) * c634;
-            let c734: T = c599 + c733;
-            let c735: T = <T as ::mpc_runtime::Scalar>::constant(0.0625) * c634;
-            let c736: T = c601 + c735;
-            let c739: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                * c635;
-            let c740: T = c605 + c739;
-            let c741: T = <T as ::mpc_runtime::Scalar>::constant(0.0125) * c635;
-            let c742: T = c607 + c741;
-            let c743: T = <T as ::mpc_runtime::Scalar>::constant(0.0625) * c635;
-            let c744: T = c609 + c743;
-            let c745: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c661;
-            let c746: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c674;
-            let c747: T = c639 + c745;
-            let c748: T = c640 + c746;
-            let c749: T = c732 * c747;
-            let c750: T = c740 * c748;
-            let c751: T = c749 + c750;
-            let c752: T = c734 * c747;
-            let c753: T = c742 * c748;
-            let c754: T = c752 + c753;
-            let c755: T = c736 * c747;
-            let c756: T = c744 * c748;
-            let c757: T = c755 + c756;
-            let c758: T = c716 + c751;
-            let c759: T = c724 + c754;
-            let c760: T = c728 + c757;
-            let c761: T = self.jac[7usize][0usize];
-            let c762: T = self.jac[7usize][1usize];
-            let c763: T = self.obs[7usize][0usize];
-            let c764: T = self.obs[7usize][1usize];
-            let c765: T = self.obs[7usize][2usize];
-            let c766: T = reference.track[7usize][0usize];
-            let c767: T = reference.track[7usize][1usize];
-            let c768: T = reference.track[7usize][2usize];
-            let c769: T = self.jac[7usize][2usize];
-            let c770: T = self.jac[7usize][3usize];
-            let c771: T = self.pen0_h[7usize][0usize];
-            let c772: T = self.pen0_h[7usize][1usize];
-            let c773: T = self.pen0_h[7usize][2usize];
-            let c774: T = self.pen0_g[7usize][0usize];
-            let c775: T = self.pen0_g[7usize][1usize];
-            let c776: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c761;
-            let c777: T = c642 + c776;
-            let c778: T = <T as ::mpc_runtime::Scalar>::constant(0.3) * c761;
-            let c779: T = c644 + c778;
-            let c780: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c762;
-            let c781: T = c646 + c780;
-            let c782: T = <T as ::mpc_runtime::Scalar>::constant(0.3) * c762;
-            let c783: T = c648 + c782;
-            let c796: T = c763 - c766;
-            let c797: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c777;
-            let c798: T = c796 * c797;
-            let c799: T = c712 + c798;
-            let c800: T = c777 * c797;
-            let c801: T = c758 + c800;
-            let c802: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c779;
-            let c803: T = c796 * c802;
-            let c804: T = c720 + c803;
-            let c805: T = c777 * c802;
-            let c806: T = c759 + c805;
-            let c807: T = c779 * c802;
-            let c808: T = c760 + c807;
-            let c809: T = c764 - c767;
-            let c810: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c781;
-            let c811: T = c809 * c810;
-            let c812: T = c799 + c811;
-            let c813: T = c781 * c810;
-            let c814: T = c801 + c813;
-            let c815: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c783;
-            let c816: T = c809 * c815;
-            let c817: T = c804 + c816;
-            let c818: T = c781 * c815;
-            let c819: T = c806 + c818;
-            let c820: T = c783 * c815;
-            let c821: T = c808 + c820;
-            let c822: T = c765 - c768;
-            let c823: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c822;
-            let c824: T = c812 + c823;
-            let c825: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                + c814;
-            let c826: T = <T as ::mpc_runtime::Scalar>::constant(0.35) * c822;
-            let c827: T = c817 + c826;
-            let c829: T = c819
-                + <T as ::mpc_runtime::Scalar>::constant(0.017499999999999998);
-            let c831: T = c821
-                + <T as ::mpc_runtime::Scalar>::constant(0.12249999999999998);
-            let c832: T = c771 * c777;
-            let c833: T = c772 * c781;
-            let c834: T = c832 + c833;
-            let c835: T = c771 * c779;
-            let c836: T = c772 * c783;
-            let c837: T = c835 + c836;
-            let c838: T = c772 * c777;
-            let c839: T = c773 * c781;
-            let c840: T = c838 + c839;
-            let c841: T = c772 * c779;
-            let c842: T = c773 * c783;
-            let c843: T = c841 + c842;
-            let c844: T = c774 * c777;
-            let c845: T = c824 + c844;
-            let c846: T = c775 * c781;
-            let c847: T = c845 + c846;
-            let c848: T = c777 * c834;
-            let c849: T = c825 + c848;
-            let c850: T = c781 * c840;
-            let c851: T = c849 + c850;
-            let c852: T = c774 * c779;
-            let c853: T = c827 + c852;
-            let c854: T = c775 * c783;
-            let c855: T = c853 + c854;
-            let c856: T = c779 * c834;
-            let c857: T = c829 + c856;
-            let c858: T = c783 * c840;
-            let c859: T = c857 + c858;
-            let c860: T = c779 * c837;
-            let c861: T = c831 + c860;
-            let c862: T = c783 * c843;
-            let c863: T = c861 + c862;
-            let c866: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                * c769;
-            let c867: T = c732 + c866;
-            let c868: T = <T as ::mpc_runtime::Scalar>::constant(0.015) * c769;
-            let c869: T = c734 + c868;
-            let c870: T = <T as ::mpc_runtime::Scalar>::constant(0.09) * c769;
-            let c871: T = c736 + c870;
-            let c874: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                * c770;
-            let c875: T = c740 + c874;
-            let c876: T = <T as ::mpc_runtime::Scalar>::constant(0.015) * c770;
-            let c877: T = c742 + c876;
-            let c878: T = <T as ::mpc_runtime::Scalar>::constant(0.09) * c770;
-            let c879: T = c744 + c878;
-            let c880: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c796;
-            let c881: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c809;
-            let c882: T = c774 + c880;
-            let c883: T = c775 + c881;
-            let c884: T = c867 * c882;
-            let c885: T = c875 * c883;
-            let c886: T = c884 + c885;
-            let c887: T = c869 * c882;
-            let c888: T = c877 * c883;
-            let c889: T = c887 + c888;
-            let c890: T = c871 * c882;
-            let c891: T = c879 * c883;
-            let c892: T = c890 + c891;
-            let c893: T = c851 + c886;
-            let c894: T = c859 + c889;
-            let c895: T = c863 + c892;
-            let c896: T = self.jac[8usize][0usize];
-            let c897: T = self.jac[8usize][1usize];
-            let c898: T = self.obs[8usize][0usize];
-            let c899: T = self.obs[8usize][1usize];
-            let c900: T = self.obs[8usize][2usize];
-            let c901: T = reference.track[8usize][0usize];
-            let c902: T = reference.track[8usize][1usize];
-            let c903: T = reference.track[8usize][2usize];
-            let c904: T = self.jac[8usize][2usize];
-            let c905: T = self.jac[8usize][3usize];
-            let c906: T = self.pen0_h[8usize][0usize];
-            let c907: T = self.pen0_h[8usize][1usize];
-            let c908: T = self.pen0_h[8usize][2usize];
-            let c909: T = self.pen0_g[8usize][0usize];
-            let c910: T = self.pen0_g[8usize][1usize];
-            let c911: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c896;
-            let c912: T = c777 + c911;
-            let c913: T = <T as ::mpc_runtime::Scalar>::constant(0.35) * c896;
-            let c914: T = c779 + c913;
-            let c915: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c897;
-            let c916: T = c781 + c915;
-            let c917: T = <T as ::mpc_runtime::Scalar>::constant(0.35) * c897;
-            let c918: T = c783 + c917;
-            let c931: T = c898 - c901;
-            let c932: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c912;
-            let c933: T = c931 * c932;
-            let c934: T = c847 + c933;
-            let c935: T = c912 * c932;
-            let c936: T = c893 + c935;
-            let c937: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c914;
-            let c938: T = c931 * c937;
-            let c939: T = c855 + c938;
-            let c940: T = c912 * c937;
-            let c941: T = c894 + c940;
-            let c942: T = c914 * c937;
-            let c943: T = c895 + c942;
-            let c944: T = c899 - c902;
-            let c945: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c916;
-            let c946: T = c944 * c945;
-            let c947: T = c934 + c946;
-            let c948: T = c916 * c945;
-            let c949: T = c936 + c948;
-            let c950: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c918;
-            let c951: T = c944 * c950;
-            let c952: T = c939 + c951;
-            let c953: T = c916 * c950;
-            let c954: T = c941 + c953;
-            let c955: T = c918 * c950;
-            let c956: T = c943 + c955;
-            let c957: T = c900 - c903;
-            let c958: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c957;
-            let c959: T = c947 + c958;
-            let c960: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                + c949;
-            let c961: T = <T as ::mpc_runtime::Scalar>::constant(0.39999999999999997)
-                * c957;
-            let c962: T = c952 + c961;
-            let c964: T = c954 + <T as ::mpc_runtime::Scalar>::constant(0.02);
-            let c966: T = c956
-                + <T as ::mpc_runtime::Scalar>::constant(0.15999999999999998);
-            let c967: T = c906 * c912;
-            let c968: T = c907 * c916;
-            let c969: T = c967 + c968;
-            let c970: T = c906 * c914;
-            let c971: T = c907 * c918;
-            let c972: T = c970 + c971;
-            let c973: T = c907 * c912;
-            let c974: T = c908 * c916;
-            let c975: T = c973 + c974;
-            let c976: T = c907 * c914;
-            let c977: T = c908 * c918;
-            let c978: T = c976 + c977;
-            let c979: T = c909 * c912;
-            let c980: T = c959 + c979;
-            let c981: T = c910 * c916;
-            let c982: T = c980 + c981;
-            let c983: T = c912 * c969;
-            let c984: T = c960 + c983;
-            let c985: T = c916 * c975;
-            let c986: T = c984 + c985;
-            let c987: T = c909 * c914;
-            let c988: T = c962 + c987;
-            let c989: T = c910 * c918;
-            let c990: T = c988 + c989;
-            let c991: T = c914 * c969;
-            let c992: T = c964 + c991;
-            let c993: T = c918 * c975;
-            let c994: T = c992 + c993;
-            let c995: T = c914 * c972;
-            let c996: T = c966 + c995;
-            let c997: T = c918 * c978;
-            let c998: T = c996 + c997;
-            let c1001: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                * c904;
-            let c1002: T = c867 + c1001;
-            let c1003: T = <T as ::mpc_runtime::Scalar>::constant(0.017499999999999998)
-                * c904;
-            let c1004: T = c869 + c1003;
-            let c1005: T = <T as ::mpc_runtime::Scalar>::constant(0.12249999999999998)
-                * c904;
-            let c1006: T = c871 + c1005;
-            let c1009: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                * c905;
-            let c1010: T = c875 + c1009;
-            let c1011: T = <T as ::mpc_runtime::Scalar>::constant(0.017499999999999998)
-                * c905;
-            let c1012: T = c877 + c1011;
-            let c1013: T = <T as ::mpc_runtime::Scalar>::constant(0.12249999999999998)
-                * c905;
-            let c1014: T = c879 + c1013;
-            let c1015: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c931;
-            let c1016: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c944;
-            let c1017: T = c909 + c1015;
-            let c1018: T = c910 + c1016;
-            let c1019: T = c1002 * c1017;
-            let c1020: T = c1010 * c1018;
-            let c1021: T = c1019 + c1020;
-            let c1022: T = c1004 * c1017;
-            let c1023: T = c1012 * c1018;
-            let c1024: T = c1022 + c1023;
-            let c1025: T = c1006 * c1017;
-            let c1026: T = c1014 * c1018;
-            let c1027: T = c1025 + c1026;
-            let c1028: T = c986 + c1021;
-            let c1029: T = c994 + c1024;
-            let c1030: T = c998 + c1027;
-            let c1031: T = self.jac[9usize][0usize];
-            let c1032: T = self.jac[9usize][1usize];
-            let c1033: T = self.obs[9usize][0usize];
-            let c1034: T = self.obs[9usize][1usize];
-            let c1035: T = self.obs[9usize][2usize];
-            let c1036: T = reference.track[9usize][0usize];
-            let c1037: T = reference.track[9usize][1usize];
-            let c1038: T = reference.track[9usize][2usize];
-            let c1039: T = self.jac[9usize][2usize];
-            let c1040: T = self.jac[9usize][3usize];
-            let c1041: T = self.pen0_h[9usize][0usize];
-            let c1042: T = self.pen0_h[9usize][1usize];
-            let c1043: T = self.pen0_h[9usize][2usize];
-            let c1044: T = self.pen0_g[9usize][0usize];
-            let c1045: T = self.pen0_g[9usize][1usize];
-            let c1046: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c1031;
-            let c1047: T = c912 + c1046;
-            let c1048: T = <T as ::mpc_runtime::Scalar>::constant(0.39999999999999997)
-                * c1031;
-            let c1049: T = c914 + c1048;
-            let c1050: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c1032;
-            let c1051: T = c916 + c1050;
-            let c1052: T = <T as ::mpc_runtime::Scalar>::constant(0.39999999999999997)
-                * c1032;
-            let c1053: T = c918 + c1052;
-            let c1066: T = c1033 - c1036;
-            let c1067: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1047;
-            let c1068: T = c1066 * c1067;
-            let c1069: T = c982 + c1068;
-            let c1070: T = c1047 * c1067;
-            let c1071: T = c1028 + c1070;
-            let c1072: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1049;
-            let c1073: T = c1066 * c1072;
-            let c1074: T = c990 + c1073;
-            let c1075: T = c1047 * c1072;
-            let c1076: T = c1029 + c1075;
-            let c1077: T = c1049 * c1072;
-            let c1078: T = c1030 + c1077;
-            let c1079: T = c1034 - c1037;
-            let c1080: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1051;
-            let c1081: T = c1079 * c1080;
-            let c1082: T = c1069 + c1081;
-            let c1083: T = c1051 * c1080;
-            let c1084: T = c1071 + c1083;
-            let c1085: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1053;
-            let c1086: T = c1079 * c1085;
-            let c1087: T = c1074 + c1086;
-            let c1088: T = c1051 * c1085;
-            let c1089: T = c1076 + c1088;
-            let c1090: T = c1053 * c1085;
-            let c1091: T = c1078 + c1090;
-            let c1092: T = c1035 - c1038;
-            let c1093: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c1092;
-            let c1094: T = c1082 + c1093;
-            let c1095: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                + c1084;
-            let c1096: T = <T as ::mpc_runtime::Scalar>::constant(0.44999999999999996)
-                * c1092;
-            let c1097: T = c1087 + c1096;
-            let c1099: T = c1089 + <T as ::mpc_runtime::Scalar>::constant(0.0225);
-            let c1101: T = c1091
-                + <T as ::mpc_runtime::Scalar>::constant(0.20249999999999996);
-            let c1102: T = c1041 * c1047;
-            let c1103: T = c1042 * c1051;
-            let c1104: T = c1102 + c1103;
-            let c1105: T = c1041 * c1049;
-            let c1106: T = c1042 * c1053;
-            let c1107: T = c1105 + c1106;
-            let c1108: T = c1042 * c1047;
-            let c1109: T = c1043 * c1051;
-            let c1110: T = c1108 + c1109;
-            let c1111: T = c1042 * c1049;
-            let c1112: T = c1043 * c1053;
-            let c1113: T = c1111 + c1112;
-            let c1114: T = c1044 * c1047;
-            let c1115: T = c1094 + c1114;
-            let c1116: T = c1045 * c1051;
-            let c1117: T = c1115 + c1116;
-            let c1118: T = c1047 * c1104;
-            let c1119: T = c1095 + c1118;
-            let c1120: T = c1051 * c1110;
-            let c1121: T = c1119 + c1120;
-            let c1122: T = c1044 * c1049;
-            let c1123: T = c1097 + c1122;
-            let c1124: T = c1045 * c1053;
-            let c1125: T = c1123 + c1124;
-            let c1126: T = c1049 * c1104;
-            let c1127: T = c1099 + c1126;
-            let c1128: T = c1053 * c1110;
-            let c1129: T = c1127 + c1128;
-            let c1130: T = c1049 * c1107;
-            let c1131: T = c1101 + c1130;
-            let c1132: T = c1053 * c1113;
-            let c1133: T = c1131 + c1132;
-            let c1136: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                * c1039;
-            let c1137: T = c1002 + c1136;
-            let c1138: T = <T as ::mpc_runtime::Scalar>::constant(0.02) * c1039;
-            let c1139: T = c1004 + c1138;
-            let c1140: T = <T as ::mpc_runtime::Scalar>::constant(0.15999999999999998)
-                * c1039;
-            let c1141: T = c1006 + c1140;
-            let c1144: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                * c1040;
-            let c1145: T = c1010 + c1144;
-            let c1146: T = <T as ::mpc_runtime::Scalar>::constant(0.02) * c1040;
-            let c1147: T = c1012 + c1146;
-            let c1148: T = <T as ::mpc_runtime::Scalar>::constant(0.15999999999999998)
-                * c1040;
-            let c1149: T = c1014 + c1148;
-            let c1150: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1066;
-            let c1151: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1079;
-            let c1152: T = c1044 + c1150;
-            let c1153: T = c1045 + c1151;
-            let c1154: T = c1137 * c1152;
-            let c1155: T = c1145 * c1153;
-            let c1156: T = c1154 + c1155;
-            let c1157: T = c1139 * c1152;
-            let c1158: T = c1147 * c1153;
-            let c1159: T = c1157 + c1158;
-            let c1160: T = c1141 * c1152;
-            let c1161: T = c1149 * c1153;
-            let c1162: T = c1160 + c1161;
-            let c1163: T = c1121 + c1156;
-            let c1164: T = c1129 + c1159;
-            let c1165: T = c1133 + c1162;
-            let c1166: T = self.jac[10usize][0usize];
-            let c1167: T = self.jac[10usize][1usize];
-            let c1168: T = self.obs[10usize][0usize];
-            let c1169: T = self.obs[10usize][1usize];
-            let c1170: T = self.obs[10usize][2usize];
-            let c1171: T = reference.track[10usize][0usize];
-            let c1172: T = reference.track[10usize][1usize];
-            let c1173: T = reference.track[10usize][2usize];
-            let c1174: T = self.jac[10usize][2usize];
-            let c1175: T = self.jac[10usize][3usize];
-            let c1176: T = self.pen0_h[10usize][0usize];
-            let c1177: T = self.pen0_h[10usize][1usize];
-            let c1178: T = self.pen0_h[10usize][2usize];
-            let c1179: T = self.pen0_g[10usize][0usize];
-            let c1180: T = self.pen0_g[10usize][1usize];
-            let c1181: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c1166;
-            let c1182: T = c1047 + c1181;
-            let c1183: T = <T as ::mpc_runtime::Scalar>::constant(0.44999999999999996)
-                * c1166;
-            let c1184: T = c1049 + c1183;
-            let c1185: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c1167;
-            let c1186: T = c1051 + c1185;
-            let c1187: T = <T as ::mpc_runtime::Scalar>::constant(0.44999999999999996)
-                * c1167;
-            let c1188: T = c1053 + c1187;
-            let c1201: T = c1168 - c1171;
-            let c1202: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1182;
-            let c1203: T = c1201 * c1202;
-            let c1204: T = c1117 + c1203;
-            let c1205: T = c1182 * c1202;
-            let c1206: T = c1163 + c1205;
-            let c1207: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1184;
-            let c1208: T = c1201 * c1207;
-            let c1209: T = c1125 + c1208;
-            let c1210: T = c1182 * c1207;
-            let c1211: T = c1164 + c1210;
-            let c1212: T = c1184 * c1207;
-            let c1213: T = c1165 + c1212;
-            let c1214: T = c1169 - c1172;
-            let c1215: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1186;
-            let c1216: T = c1214 * c1215;
-            let c1217: T = c1204 + c1216;
-            let c1218: T = c1186 * c1215;
-            let c1219: T = c1206 + c1218;
-            let c1220: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1188;
-            let c1221: T = c1214 * c1220;
-            let c1222: T = c1209 + c1221;
-            let c1223: T = c1186 * c1220;
-            let c1224: T = c1211 + c1223;
-            let c1225: T = c1188 * c1220;
-            let c1226: T = c1213 + c1225;
-            let c1227: T = c1170 - c1173;
-            let c1228: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c1227;
-            let c1229: T = c1217 + c1228;
-            let c1230: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                + c1219;
-            let c1231: T = <T as ::mpc_runtime::Scalar>::constant(0.49999999999999994)
-                * c1227;
-            let c1232: T = c1222 + c1231;
-            let c1234: T = c1224
-                + <T as ::mpc_runtime::Scalar>::constant(0.024999999999999998);
-            let c1236: T = c1226
-                + <T as ::mpc_runtime::Scalar>::constant(0.24999999999999994);
-            let c1237: T = c1176 * c1182;
-            let c1238: T = c1177 * c1186;
-            let c1239: T = c1237 + c1238;
-            let c1240: T = c1176 * c1184;
-            let c1241: T = c1177 * c1188;
-            let c1242: T = c1240 + c1241;
-            let c1243: T = c1177 * c1182;
-            let c1244: T = c1178 * c1186;
-            let c1245: T = c1243 + c1244;
-            let c1246: T = c1177 * c1184;
-            let c1247: T = c1178 * c1188;
-            let c1248: T = c1246 + c1247;
-            let c1249: T = c1179 * c1182;
-            let c1250: T = c1229 + c1249;
-            let c1251: T = c1180 * c1186;
-            let c1252: T = c1250 + c1251;
-            let c1253: T = c1182 * c1239;
-            let c1254: T = c1230 + c1253;
-            let c1255: T = c1186 * c1245;
-            let c1256: T = c1254 + c1255;
-            let c1257: T = c1179 * c1184;
-            let c1258: T = c1232 + c1257;
-            let c1259: T = c1180 * c1188;
-            let c1260: T = c1258 + c1259;
-            let c1261: T = c1184 * c1239;
-            let c1262: T = c1234 + c1261;
-            let c1263: T = c1188 * c1245;
-            let c1264: T = c1262 + c1263;
-            let c1265: T = c1184 * c1242;
-            let c1266: T = c1236 + c1265;
-            let c1267: T = c1188 * c1248;
-            let c1268: T = c1266 + c1267;
-            let c1271: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                * c1174;
-            let c1272: T = c1137 + c1271;
-            let c1273: T = <T as ::mpc_runtime::Scalar>::constant(0.0225) * c1174;
-            let c1274: T = c1139 + c1273;
-            let c1275: T = <T as ::mpc_runtime::Scalar>::constant(0.20249999999999996)
-                * c1174;
-            let c1276: T = c1141 + c1275;
-            let c1279: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                * c1175;
-            let c1280: T = c1145 + c1279;
-            let c1281: T = <T as ::mpc_runtime::Scalar>::constant(0.0225) * c1175;
-            let c1282: T = c1147 + c1281;
-            let c1283: T = <T as ::mpc_runtime::Scalar>::constant(0.20249999999999996)
-                * c1175;
-            let c1284: T = c1149 + c1283;
-            let c1285: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1201;
-            let c1286: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1214;
-            let c1287: T = c1179 + c1285;
-            let c1288: T = c1180 + c1286;
-            let c1289: T = c1272 * c1287;
-            let c1290: T = c1280 * c1288;
-            let c1291: T = c1289 + c1290;
-            let c1292: T = c1274 * c1287;
-            let c1293: T = c1282 * c1288;
-            let c1294: T = c1292 + c1293;
-            let c1295: T = c1276 * c1287;
-            let c1296: T = c1284 * c1288;
-            let c1297: T = c1295 + c1296;
-            let c1298: T = c1256 + c1291;
-            let c1299: T = c1264 + c1294;
-            let c1300: T = c1268 + c1297;
-            let c1301: T = self.jac[11usize][0usize];
-            let c1302: T = self.jac[11usize][1usize];
-            let c1303: T = self.obs[11usize][0usize];
-            let c1304: T = self.obs[11usize][1usize];
-            let c1305: T = self.obs[11usize][2usize];
-            let c1306: T = reference.track[11usize][0usize];
-            let c1307: T = reference.track[11usize][1usize];
-            let c1308: T = reference.track[11usize][2usize];
-            let c1309: T = self.jac[11usize][2usize];
-            let c1310: T = self.jac[11usize][3usize];
-            let c1311: T = self.pen0_h[11usize][0usize];
-            let c1312: T = self.pen0_h[11usize][1usize];
-            let c1313: T = self.pen0_h[11usize][2usize];
-            let c1314: T = self.pen0_g[11usize][0usize];
-            let c1315: T = self.pen0_g[11usize][1usize];
-            let c1316: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c1301;
-            let c1317: T = c1182 + c1316;
-            let c1318: T = <T as ::mpc_runtime::Scalar>::constant(0.49999999999999994)
-                * c1301;
-            let c1319: T = c1184 + c1318;
-            let c1320: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c1302;
-            let c1321: T = c1186 + c1320;
-            let c1322: T = <T as ::mpc_runtime::Scalar>::constant(0.49999999999999994)
-                * c1302;
-            let c1323: T = c1188 + c1322;
-            let c1336: T = c1303 - c1306;
-            let c1337: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1317;
-            let c1338: T = c1336 * c1337;
-            let c1339: T = c1252 + c1338;
-            let c1340: T = c1317 * c1337;
-            let c1341: T = c1298 + c1340;
-            let c1342: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1319;
-            let c1343: T = c1336 * c1342;
-            let c1344: T = c1260 + c1343;
-            let c1345: T = c1317 * c1342;
-            let c1346: T = c1299 + c1345;
-            let c1347: T = c1319 * c1342;
-            let c1348: T = c1300 + c1347;
-            let c1349: T = c1304 - c1307;
-            let c1350: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1321;
-            let c1351: T = c1349 * c1350;
-            let c1352: T = c1339 + c1351;
-            let c1353: T = c1321 * c1350;
-            let c1354: T = c1341 + c1353;
-            let c1355: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1323;
-            let c1356: T = c1349 * c1355;
-            let c1357: T = c1344 + c1356;
-            let c1358: T = c1321 * c1355;
-            let c1359: T = c1346 + c1358;
-            let c1360: T = c1323 * c1355;
-            let c1361: T = c1348 + c1360;
-            let c1362: T = c1305 - c1308;
-            let c1363: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c1362;
-            let c1364: T = c1352 + c1363;
-            let c1365: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                + c1354;
-            let c1366: T = <T as ::mpc_runtime::Scalar>::constant(0.5499999999999999)
-                * c1362;
-            let c1367: T = c1357 + c1366;
-            let c1369: T = c1359
-                + <T as ::mpc_runtime::Scalar>::constant(0.027499999999999997);
-            let c1371: T = c1361
-                + <T as ::mpc_runtime::Scalar>::constant(0.30249999999999994);
-            let c1372: T = c1311 * c1317;
-            let c1373: T = c1312 * c1321;
-            let c1374: T = c1372 + c1373;
-            let c1375: T = c1311 * c1319;
-            let c1376: T = c1312 * c1323;
-            let c1377: T = c1375 + c1376;
-            let c1378: T = c1312 * c1317;
-            let c1379: T = c1313 * c1321;
-            let c1380: T = c1378 + c1379;
-            let c1381: T = c1312 * c1319;
-            let c1382: T = c1313 * c1323;
-            let c1383: T = c1381 + c1382;
-            let c1384: T = c1314 * c1317;
-            let c1385: T = c1364 + c1384;
-            let c1386: T = c1315 * c1321;
-            let c1387: T = c1385 + c1386;
-            let c1388: T = c1317 * c1374;
-            let c1389: T = c1365 + c1388;
-            let c1390: T = c1321 * c1380;
-            let c1391: T = c1389 + c1390;
-            let c1392: T = c1314 * c1319;
-            let c1393: T = c1367 + c1392;
-            let c1394: T = c1315 * c1323;
-            let c1395: T = c1393 + c1394;
-            let c1396: T = c1319 * c1374;
-            let c1397: T = c1369 + c1396;
-            let c1398: T = c1323 * c1380;
-            let c1399: T = c1397 + c1398;
-            let c1400: T = c1319 * c1377;
-            let c1401: T = c1371 + c1400;
-            let c1402: T = c1323 * c1383;
-            let c1403: T = c1401 + c1402;
-            let c1406: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                * c1309;
-            let c1407: T = c1272 + c1406;
-            let c1408: T = <T as ::mpc_runtime::Scalar>::constant(0.024999999999999998)
-                * c1309;
-            let c1409: T = c1274 + c1408;
-            let c1410: T = <T as ::mpc_runtime::Scalar>::constant(0.24999999999999994)
-                * c1309;
-            let c1411: T = c1276 + c1410;
-            let c1414: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                * c1310;
-            let c1415: T = c1280 + c1414;
-            let c1416: T = <T as ::mpc_runtime::Scalar>::constant(0.024999999999999998)
-                * c1310;
-            let c1417: T = c1282 + c1416;
-            let c1418: T = <T as ::mpc_runtime::Scalar>::constant(0.24999999999999994)
-                * c1310;
-            let c1419: T = c1284 + c1418;
-            let c1420: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1336;
-            let c1421: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1349;
-            let c1422: T = c1314 + c1420;
-            let c1423: T = c1315 + c1421;
-            let c1424: T = c1407 * c1422;
-            let c1425: T = c1415 * c1423;
-            let c1426: T = c1424 + c1425;
-            let c1427: T = c1409 * c1422;
-            let c1428: T = c1417 * c1423;
-            let c1429: T = c1427 + c1428;
-            let c1430: T = c1411 * c1422;
-            let c1431: T = c1419 * c1423;
-            let c1432: T = c1430 + c1431;
-            let c1433: T = c1391 + c1426;
-            let c1434: T = c1399 + c1429;
-            let c1435: T = c1403 + c1432;
-            let c1436: T = self.jac[12usize][0usize];
-            let c1437: T = self.jac[12usize][1usize];
-            let c1438: T = self.obs[12usize][0usize];
-            let c1439: T = self.obs[12usize][1usize];
-            let c1440: T = self.obs[12usize][2usize];
-            let c1441: T = reference.track[12usize][0usize];
-            let c1442: T = reference.track[12usize][1usize];
-            let c1443: T = reference.track[12usize][2usize];
-            let c1444: T = self.jac[12usize][2usize];
-            let c1445: T = self.jac[12usize][3usize];
-            let c1446: T = self.pen0_h[12usize][0usize];
-            let c1447: T = self.pen0_h[12usize][1usize];
-            let c1448: T = self.pen0_h[12usize][2usize];
-            let c1449: T = self.pen0_g[12usize][0usize];
-            let c1450: T = self.pen0_g[12usize][1usize];
-            let c1451: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c1436;
-            let c1452: T = c1317 + c1451;
-            let c1453: T = <T as ::mpc_runtime::Scalar>::constant(0.5499999999999999)
-                * c1436;
-            let c1454: T = c1319 + c1453;
-            let c1455: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c1437;
-            let c1456: T = c1321 + c1455;
-            let c1457: T = <T as ::mpc_runtime::Scalar>::constant(0.5499999999999999)
-                * c1437;
-            let c1458: T = c1323 + c1457;
-            let c1471: T = c1438 - c1441;
-            let c1472: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1452;
-            let c1473: T = c1471 * c1472;
-            let c1474: T = c1387 + c1473;
-            let c1475: T = c1452 * c1472;
-            let c1476: T = c1433 + c1475;
-            let c1477: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1454;
-            let c1478: T = c1471 * c1477;
-            let c1479: T = c1395 + c1478;
-            let c1480: T = c1452 * c1477;
-            let c1481: T = c1434 + c1480;
-            let c1482: T = c1454 * c1477;
-            let c1483: T = c1435 + c1482;
-            let c1484: T = c1439 - c1442;
-            let c1485: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1456;
-            let c1486: T = c1484 * c1485;
-            let c1487: T = c1474 + c1486;
-            let c1488: T = c1456 * c1485;
-            let c1489: T = c1476 + c1488;
-            let c1490: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1458;
-            let c1491: T = c1484 * c1490;
-            let c1492: T = c1479 + c1491;
-            let c1493: T = c1456 * c1490;
-            let c1494: T = c1481 + c1493;
-            let c1495: T = c1458 * c1490;
-            let c1496: T = c1483 + c1495;
-            let c1497: T = c1440 - c1443;
-            let c1498: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c1497;
-            let c1499: T = c1487 + c1498;
-            let c1500: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                + c1489;
-            let c1501: T = <T as ::mpc_runtime::Scalar>::constant(0.6) * c1497;
-            let c1502: T = c1492 + c1501;
-            let c1504: T = c1494 + <T as ::mpc_runtime::Scalar>::constant(0.03);
-            let c1506: T = c1496 + <T as ::mpc_runtime::Scalar>::constant(0.36);
-            let c1507: T = c1446 * c1452;
-            let c1508: T = c1447 * c1456;
-            let c1509: T = c1507 + c1508;
-            let c1510: T = c1446 * c1454;
-            let c1511: T = c1447 * c1458;
-            let c1512: T = c1510 + c1511;
-            let c1513: T = c1447 * c1452;
-            let c1514: T = c1448 * c1456;
-            let c1515: T = c1513 + c1514;
-            let c1516: T = c1447 * c1454;
-            let c1517: T = c1448 * c1458;
-            let c1518: T = c1516 + c1517;
-            let c1519: T = c1449 * c1452;
-            let c1520: T = c1499 + c1519;
-            let c1521: T = c1450 * c1456;
-            let c1522: T = c1520 + c1521;
-            let c1523: T = c1452 * c1509;
-            let c1524: T = c1500 + c1523;
-            let c1525: T = c1456 * c1515;
-            let c1526: T = c1524 + c1525;
-            let c1527: T = c1449 * c1454;
-            let c1528: T = c1502 + c1527;
-            let c1529: T = c1450 * c1458;
-            let c1530: T = c1528 + c1529;
-            let c1531: T = c1454 * c1509;
-            let c1532: T = c1504 + c1531;
-            let c1533: T = c1458 * c1515;
-            let c1534: T = c1532 + c1533;
-            let c1535: T = c1454 * c1512;
-            let c1536: T = c1506 + c1535;
-            let c1537: T = c1458 * c1518;
-            let c1538: T = c1536 + c1537;
-            let c1541: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                * c1444;
-            let c1542: T = c1407 + c1541;
-            let c1543: T = <T as ::mpc_runtime::Scalar>::constant(0.027499999999999997)
-                * c1444;
-            let c1544: T = c1409 + c1543;
-            let c1545: T = <T as ::mpc_runtime::Scalar>::constant(0.30249999999999994)
-                * c1444;
-            let c1546: T = c1411 + c1545;
-            let c1549: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                * c1445;
-            let c1550: T = c1415 + c1549;
-            let c1551: T = <T as ::mpc_runtime::Scalar>::constant(0.027499999999999997)
-                * c1445;
-            let c1552: T = c1417 + c1551;
-            let c1553: T = <T as ::mpc_runtime::Scalar>::constant(0.30249999999999994)
-                * c1445;
-            let c1554: T = c1419 + c1553;
-            let c1555: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1471;
-            let c1556: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1484;
-            let c1557: T = c1449 + c1555;
-            let c1558: T = c1450 + c1556;
-            let c1559: T = c1542 * c1557;
-            let c1560: T = c1550 * c1558;
-            let c1561: T = c1559 + c1560;
-            let c1562: T = c1544 * c1557;
-            let c1563: T = c1552 * c1558;
-            let c1564: T = c1562 + c1563;
-            let c1565: T = c1546 * c1557;
-            let c1566: T = c1554 * c1558;
-            let c1567: T = c1565 + c1566;
-            let c1568: T = c1526 + c1561;
-            let c1569: T = c1534 + c1564;
-            let c1570: T = c1538 + c1567;
-            let c1571: T = self.jac[13usize][0usize];
-            let c1572: T = self.jac[13usize][1usize];
-            let c1573: T = self.obs[13usize][0usize];
-            let c1574: T = self.obs[13usize][1usize];
-            let c1575: T = self.obs[13usize][2usize];
-            let c1576: T = reference.track[13usize][0usize];
-            let c1577: T = reference.track[13usize][1usize];
-            let c1578: T = reference.track[13usize][2usize];
-            let c1579: T = self.jac[13usize][2usize];
-            let c1580: T = self.jac[13usize][3usize];
-            let c1581: T = self.pen0_h[13usize][0usize];
-            let c1582: T = self.pen0_h[13usize][1usize];
-            let c1583: T = self.pen0_h[13usize][2usize];
-            let c1584: T = self.pen0_g[13usize][0usize];
-            let c1585: T = self.pen0_g[13usize][1usize];
-            let c1586: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c1571;
-            let c1587: T = c1452 + c1586;
-            let c1588: T = <T as ::mpc_runtime::Scalar>::constant(0.6) * c1571;
-            let c1589: T = c1454 + c1588;
-            let c1590: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c1572;
-            let c1591: T = c1456 + c1590;
-            let c1592: T = <T as ::mpc_runtime::Scalar>::constant(0.6) * c1572;
-            let c1593: T = c1458 + c1592;
-            let c1606: T = c1573 - c1576;
-            let c1607: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1587;
-            let c1608: T = c1606 * c1607;
-            let c1609: T = c1522 + c1608;
-            let c1610: T = c1587 * c1607;
-            let c1611: T = c1568 + c1610;
-            let c1612: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1589;
-            let c1613: T = c1606 * c1612;
-            let c1614: T = c1530 + c1613;
-            let c1615: T = c1587 * c1612;
-            let c1616: T = c1569 + c1615;
-            let c1617: T = c1589 * c1612;
-            let c1618: T = c1570 + c1617;
-            let c1619: T = c1574 - c1577;
-            let c1620: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1591;
-            let c1621: T = c1619 * c1620;
-            let c1622: T = c1609 + c1621;
-            let c1623: T = c1591 * c1620;
-            let c1624: T = c1611 + c1623;
-            let c1625: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1593;
-            let c1626: T = c1619 * c1625;
-            let c1627: T = c1614 + c1626;
-            let c1628: T = c1591 * c1625;
-            let c1629: T = c1616 + c1628;
-            let c1630: T = c1593 * c1625;
-            let c1631: T = c1618 + c1630;
-            let c1632: T = c1575 - c1578;
-            let c1633: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c1632;
-            let c1634: T = c1622 + c1633;
-            let c1635: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                + c1624;
-            let c1636: T = <T as ::mpc_runtime::Scalar>::constant(0.65) * c1632;
-            let c1637: T = c1627 + c1636;
-            let c1639: T = c1629 + <T as ::mpc_runtime::Scalar>::constant(0.0325);
-            let c1641: T = c1631
-                + <T as ::mpc_runtime::Scalar>::constant(0.42250000000000004);
-            let c1642: T = c1581 * c1587;
-            let c1643: T = c1582 * c1591;
-            let c1644: T = c1642 + c1643;
-            let c1645: T = c1581 * c1589;
-            let c1646: T = c1582 * c1593;
-            let c1647: T = c1645 + c1646;
-            let c1648: T = c1582 * c1587;
-            let c1649: T = c1583 * c1591;
-            let c1650: T = c1648 + c1649;
-            let c1651: T = c1582 * c1589;
-            let c1652: T = c1583 * c1593;
-            let c1653: T = c1651 + c1652;
-            let c1654: T = c1584 * c1587;
-            let c1655: T = c1634 + c1654;
-            let c1656: T = c1585 * c1591;
-            let c1657: T = c1655 + c1656;
-            let c1658: T = c1587 * c1644;
-            let c1659: T = c1635 + c1658;
-            let c1660: T = c1591 * c1650;
-            let c1661: T = c1659 + c1660;
-            let c1662: T = c1584 * c1589;
-            let c1663: T = c1637 + c1662;
-            let c1664: T = c1585 * c1593;
-            let c1665: T = c1663 + c1664;
-            let c1666: T = c1589 * c1644;
-            let c1667: T = c1639 + c1666;
-            let c1668: T = c1593 * c1650;
-            let c1669: T = c1667 + c1668;
-            let c1670: T = c1589 * c1647;
-            let c1671: T = c1641 + c1670;
-            let c1672: T = c1593 * c1653;
-            let c1673: T = c1671 + c1672;
-            let c1676: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                * c1579;
-            let c1677: T = c1542 + c1676;
-            let c1678: T = <T as ::mpc_runtime::Scalar>::constant(0.03) * c1579;
-            let c1679: T = c1544 + c1678;
-            let c1680: T = <T as ::mpc_runtime::Scalar>::constant(0.36) * c1579;
-            let c1681: T = c1546 + c1680;
-            let c1684: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                * c1580;
-            let c1685: T = c1550 + c1684;
-            let c1686: T = <T as ::mpc_runtime::Scalar>::constant(0.03) * c1580;
-            let c1687: T = c1552 + c1686;
-            let c1688: T = <T as ::mpc_runtime::Scalar>::constant(0.36) * c1580;
-            let c1689: T = c1554 + c1688;
-            let c1690: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1606;
-            let c1691: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1619;
-            let c1692: T = c1584 + c1690;
-            let c1693: T = c1585 + c1691;
-            let c1694: T = c1677 * c1692;
-            let c1695: T = c1685 * c1693;
-            let c1696: T = c1694 + c1695;
-            let c1697: T = c1679 * c1692;
-            let c1698: T = c1687 * c1693;
-            let c1699: T = c1697 + c1698;
-            let c1700: T = c1681 * c1692;
-            let c1701: T = c1689 * c1693;
-            let c1702: T = c1700 + c1701;
-            let c1703: T = c1661 + c1696;
-            let c1704: T = c1669 + c1699;
-            let c1705: T = c1673 + c1702;
-            let c1706: T = self.jac[14usize][0usize];
-            let c1707: T = self.jac[14usize][1usize];
-            let c1708: T = self.obs[14usize][0usize];
-            let c1709: T = self.obs[14usize][1usize];
-            let c1710: T = self.obs[14usize][2usize];
-            let c1711: T = reference.track[14usize][0usize];
-            let c1712: T = reference.track[14usize][1usize];
-            let c1713: T = reference.track[14usize][2usize];
-            let c1714: T = self.jac[14usize][2usize];
-            let c1715: T = self.jac[14usize][3usize];
-            let c1716: T = self.pen0_h[14usize][0usize];
-            let c1717: T = self.pen0_h[14usize][1usize];
-            let c1718: T = self.pen0_h[14usize][2usize];
-            let c1719: T = self.pen0_g[14usize][0usize];
-            let c1720: T = self.pen0_g[14usize][1usize];
-            let c1721: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c1706;
-            let c1722: T = c1587 + c1721;
-            let c1723: T = <T as ::mpc_runtime::Scalar>::constant(0.65) * c1706;
-            let c1724: T = c1589 + c1723;
-            let c1725: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c1707;
-            let c1726: T = c1591 + c1725;
-            let c1727: T = <T as ::mpc_runtime::Scalar>::constant(0.65) * c1707;
-            let c1728: T = c1593 + c1727;
-            let c1741: T = c1708 - c1711;
-            let c1742: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1722;
-            let c1743: T = c1741 * c1742;
-            let c1744: T = c1657 + c1743;
-            let c1745: T = c1722 * c1742;
-            let c1746: T = c1703 + c1745;
-            let c1747: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1724;
-            let c1748: T = c1741 * c1747;
-            let c1749: T = c1665 + c1748;
-            let c1750: T = c1722 * c1747;
-            let c1751: T = c1704 + c1750;
-            let c1752: T = c1724 * c1747;
-            let c1753: T = c1705 + c1752;
-            let c1754: T = c1709 - c1712;
-            let c1755: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1726;
-            let c1756: T = c1754 * c1755;
-            let c1757: T = c1744 + c1756;
-            let c1758: T = c1726 * c1755;
-            let c1759: T = c1746 + c1758;
-            let c1760: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1728;
-            let c1761: T = c1754 * c1760;
-            let c1762: T = c1749 + c1761;
-            let c1763: T = c1726 * c1760;
-            let c1764: T = c1751 + c1763;
-            let c1765: T = c1728 * c1760;
-            let c1766: T = c1753 + c1765;
-            let c1767: T = c1710 - c1713;
-            let c1768: T = <T as ::mpc_runtime::Scalar>::constant(0.05) * c1767;
-            let c1769: T = c1757 + c1768;
-            let c1770: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                + c1759;
-            let c1771: T = <T as ::mpc_runtime::Scalar>::constant(0.7000000000000001)
-                * c1767;
-            let c1772: T = c1762 + c1771;
-            let c1774: T = c1764 + <T as ::mpc_runtime::Scalar>::constant(0.035);
-            let c1776: T = c1766
-                + <T as ::mpc_runtime::Scalar>::constant(0.4900000000000001);
-            let c1777: T = c1716 * c1722;
-            let c1778: T = c1717 * c1726;
-            let c1779: T = c1777 + c1778;
-            let c1780: T = c1716 * c1724;
-            let c1781: T = c1717 * c1728;
-            let c1782: T = c1780 + c1781;
-            let c1783: T = c1717 * c1722;
-            let c1784: T = c1718 * c1726;
-            let c1785: T = c1783 + c1784;
-            let c1786: T = c1717 * c1724;
-            let c1787: T = c1718 * c1728;
-            let c1788: T = c1786 + c1787;
-            let c1789: T = c1719 * c1722;
-            let c1790: T = c1769 + c1789;
-            let c1791: T = c1720 * c1726;
-            let c1792: T = c1790 + c1791;
-            let c1793: T = c1722 * c1779;
-            let c1794: T = c1770 + c1793;
-            let c1795: T = c1726 * c1785;
-            let c1796: T = c1794 + c1795;
-            let c1797: T = c1719 * c1724;
-            let c1798: T = c1772 + c1797;
-            let c1799: T = c1720 * c1728;
-            let c1800: T = c1798 + c1799;
-            let c1801: T = c1724 * c1779;
-            let c1802: T = c1774 + c1801;
-            let c1803: T = c1728 * c1785;
-            let c1804: T = c1802 + c1803;
-            let c1805: T = c1724 * c1782;
-            let c1806: T = c1776 + c1805;
-            let c1807: T = c1728 * c1788;
-            let c1808: T = c1806 + c1807;
-            let c1811: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                * c1714;
-            let c1812: T = c1677 + c1811;
-            let c1813: T = <T as ::mpc_runtime::Scalar>::constant(0.0325) * c1714;
-            let c1814: T = c1679 + c1813;
-            let c1815: T = <T as ::mpc_runtime::Scalar>::constant(0.42250000000000004)
-                * c1714;
-            let c1816: T = c1681 + c1815;
-            let c1819: T = <T as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-                * c1715;
-            let c1820: T = c1685 + c1819;
-            let c1821: T = <T as ::mpc_runtime::Scalar>::constant(0.0325) * c1715;
-            let c1822: T = c1687 + c1821;
-            let c1823: T = <T as ::mpc_runtime::Scalar>::constant(0.42250000000000004)
-                * c1715;
-            let c1824: T = c1689 + c1823;
-            let c1825: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1741;
-            let c1826: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1754;
-            let c1827: T = c1719 + c1825;
-            let c1828: T = c1720 + c1826;
-            let c1829: T = c1812 * c1827;
-            let c1830: T = c1820 * c1828;
-            let c1831: T = c1829 + c1830;
-            let c1832: T = c1814 * c1827;
-            let c1833: T = c1822 * c1828;
-            let c1834: T = c1832 + c1833;
-            let c1835: T = c1816 * c1827;
-            let c1836: T = c1824 * c1828;
-            let c1837: T = c1835 + c1836;
-            let c1838: T = c1796 + c1831;
-            let c1839: T = c1804 + c1834;
-            let c1840: T = c1808 + c1837;
-            qp.h[0usize][0usize] = c1838;
-            qp.h[1usize][0usize] = c1839;
-            qp.h[0usize][1usize] = c1839;
-            qp.h[1usize][1usize] = c1840;
-            qp.g[0usize] = c1792;
-            qp.g[1usize] = c1800;
+            let c213: T = c121 + T::constant(20.0) * c139;
+            let c214: T = c122 + T::constant(20.0) * c151;
+            let c220: T = c206 * c213 + c209 * c214;
+            let c224: T = self.jac[3][0];
+            let c225: T = self.jac[3][1];
+            let c232: T = self.jac[3][2];
+            let c233: T = self.jac[3][3];
+            let c234: T = self.pen0_h[3][0];
+            let c235: T = self.pen0_h[3][1];
+            let c236: T = self.pen0_h[3][2];
+            let c237: T = self.pen0_g[3][0];
+            let c238: T = self.pen0_g[3][1];
+            let c240: T = c124 + T::constant(0.05) * c224;
+            let c242: T = c123 + T::constant(0.1) * c224;
+            let c244: T = c126 + T::constant(0.05) * c225;
+            let c246: T = c125 + T::constant(0.1) * c225;
+            let c259: T = self.obs[3][0] - reference.track[3][0];
+            let c260: T = T::constant(20.0) * c240;
+            let c265: T = T::constant(20.0) * c242;
+            let c272: T = self.obs[3][1] - reference.track[3][1];
+            let c273: T = T::constant(20.0) * c244;
+            let c278: T = T::constant(20.0) * c246;
+            let c285: T = self.obs[3][2] - reference.track[3][2];
+            let c297: T = c234 * c240 + c235 * c244;
+            let c303: T = c235 * c240 + c236 * c244;
+            let c330: T = c207 + T::constant(0.0025000000000000005) * c232;
+            let c332: T = c206 + T::constant(0.005000000000000001) * c232;
+            let c334: T = c206 + T::constant(0.010000000000000002) * c232;
+            let c338: T = c210 + T::constant(0.0025000000000000005) * c233;
+            let c340: T = c209 + T::constant(0.005000000000000001) * c233;
+            let c342: T = c209 + T::constant(0.010000000000000002) * c233;
+            let c345: T = c237 + T::constant(20.0) * c259;
+            let c346: T = c238 + T::constant(20.0) * c272;
+            let c359: T = self.jac[4][0];
+            let c360: T = self.jac[4][1];
+            let c367: T = self.jac[4][2];
+            let c368: T = self.jac[4][3];
+            let c369: T = self.pen0_h[4][0];
+            let c370: T = self.pen0_h[4][1];
+            let c371: T = self.pen0_h[4][2];
+            let c372: T = self.pen0_g[4][0];
+            let c373: T = self.pen0_g[4][1];
+            let c375: T = c240 + T::constant(0.05) * c359;
+            let c377: T = c242 + T::constant(0.15000000000000002) * c359;
+            let c379: T = c244 + T::constant(0.05) * c360;
+            let c381: T = c246 + T::constant(0.15000000000000002) * c360;
+            let c392: T = self.obs[4][0] - reference.track[4][0];
+            let c393: T = T::constant(20.0) * c375;
+            let c398: T = T::constant(20.0) * c377;
+            let c405: T = self.obs[4][1] - reference.track[4][1];
+            let c406: T = T::constant(20.0) * c379;
+            let c411: T = T::constant(20.0) * c381;
+            let c418: T = self.obs[4][2] - reference.track[4][2];
+            let c429: T = c369 * c375 + c370 * c379;
+            let c435: T = c370 * c375 + c371 * c379;
+            let c462: T = c330 + T::constant(0.0025000000000000005) * c367;
+            let c464: T = c332 + T::constant(0.0075000000000000015) * c367;
+            let c466: T = c334 + T::constant(0.022500000000000006) * c367;
+            let c470: T = c338 + T::constant(0.0025000000000000005) * c368;
+            let c472: T = c340 + T::constant(0.0075000000000000015) * c368;
+            let c474: T = c342 + T::constant(0.022500000000000006) * c368;
+            let c477: T = c372 + T::constant(20.0) * c392;
+            let c478: T = c373 + T::constant(20.0) * c405;
+            let c491: T = self.jac[5][0];
+            let c492: T = self.jac[5][1];
+            let c499: T = self.jac[5][2];
+            let c500: T = self.jac[5][3];
+            let c501: T = self.pen0_h[5][0];
+            let c502: T = self.pen0_h[5][1];
+            let c503: T = self.pen0_h[5][2];
+            let c504: T = self.pen0_g[5][0];
+            let c505: T = self.pen0_g[5][1];
+            let c507: T = c375 + T::constant(0.05) * c491;
+            let c509: T = c377 + T::constant(0.2) * c491;
+            let c511: T = c379 + T::constant(0.05) * c492;
+            let c513: T = c381 + T::constant(0.2) * c492;
+            let c526: T = self.obs[5][0] - reference.track[5][0];
+            let c527: T = T::constant(20.0) * c507;
+            let c532: T = T::constant(20.0) * c509;
+            let c539: T = self.obs[5][1] - reference.track[5][1];
+            let c540: T = T::constant(20.0) * c511;
+            let c545: T = T::constant(20.0) * c513;
+            let c552: T = self.obs[5][2] - reference.track[5][2];
+            let c564: T = c501 * c507 + c502 * c511;
+            let c570: T = c502 * c507 + c503 * c511;
+            let c597: T = c462 + T::constant(0.0025000000000000005) * c499;
+            let c599: T = c464 + T::constant(0.010000000000000002) * c499;
+            let c601: T = c466 + T::constant(0.04000000000000001) * c499;
+            let c605: T = c470 + T::constant(0.0025000000000000005) * c500;
+            let c607: T = c472 + T::constant(0.010000000000000002) * c500;
+            let c609: T = c474 + T::constant(0.04000000000000001) * c500;
+            let c612: T = c504 + T::constant(20.0) * c526;
+            let c613: T = c505 + T::constant(20.0) * c539;
+            let c626: T = self.jac[6][0];
+            let c627: T = self.jac[6][1];
+            let c634: T = self.jac[6][2];
+            let c635: T = self.jac[6][3];
+            let c636: T = self.pen0_h[6][0];
+            let c637: T = self.pen0_h[6][1];
+            let c638: T = self.pen0_h[6][2];
+            let c639: T = self.pen0_g[6][0];
+            let c640: T = self.pen0_g[6][1];
+            let c642: T = c507 + T::constant(0.05) * c626;
+            let c644: T = c509 + T::constant(0.25) * c626;
+            let c646: T = c511 + T::constant(0.05) * c627;
+            let c648: T = c513 + T::constant(0.25) * c627;
+            let c661: T = self.obs[6][0] - reference.track[6][0];
+            let c662: T = T::constant(20.0) * c642;
+            let c667: T = T::constant(20.0) * c644;
+            let c674: T = self.obs[6][1] - reference.track[6][1];
+            let c675: T = T::constant(20.0) * c646;
+            let c680: T = T::constant(20.0) * c648;
+            let c687: T = self.obs[6][2] - reference.track[6][2];
+            let c699: T = c636 * c642 + c637 * c646;
+            let c705: T = c637 * c642 + c638 * c646;
+            let c732: T = c597 + T::constant(0.0025000000000000005) * c634;
+            let c734: T = c599 + T::constant(0.0125) * c634;
+            let c736: T = c601 + T::constant(0.0625) * c634;
+            let c740: T = c605 + T::constant(0.0025000000000000005) * c635;
+            let c742: T = c607 + T::constant(0.0125) * c635;
+            let c744: T = c609 + T::constant(0.0625) * c635;
+            let c747: T = c639 + T::constant(20.0) * c661;
+            let c748: T = c640 + T::constant(20.0) * c674;
+            let c761: T = self.jac[7][0];
+            let c762: T = self.jac[7][1];
+            let c769: T = self.jac[7][2];
+            let c770: T = self.jac[7][3];
+            let c771: T = self.pen0_h[7][0];
+            let c772: T = self.pen0_h[7][1];
+            let c773: T = self.pen0_h[7][2];
+            let c774: T = self.pen0_g[7][0];
+            let c775: T = self.pen0_g[7][1];
+            let c777: T = c642 + T::constant(0.05) * c761;
+            let c779: T = c644 + T::constant(0.3) * c761;
+            let c781: T = c646 + T::constant(0.05) * c762;
+            let c783: T = c648 + T::constant(0.3) * c762;
+            let c796: T = self.obs[7][0] - reference.track[7][0];
+            let c797: T = T::constant(20.0) * c777;
+            let c802: T = T::constant(20.0) * c779;
+            let c809: T = self.obs[7][1] - reference.track[7][1];
+            let c810: T = T::constant(20.0) * c781;
+            let c815: T = T::constant(20.0) * c783;
+            let c822: T = self.obs[7][2] - reference.track[7][2];
+            let c834: T = c771 * c777 + c772 * c781;
+            let c840: T = c772 * c777 + c773 * c781;
+            let c867: T = c732 + T::constant(0.0025000000000000005) * c769;
+            let c869: T = c734 + T::constant(0.015) * c769;
+            let c871: T = c736 + T::constant(0.09) * c769;
+            let c875: T = c740 + T::constant(0.0025000000000000005) * c770;
+            let c877: T = c742 + T::constant(0.015) * c770;
+            let c879: T = c744 + T::constant(0.09) * c770;
+            let c882: T = c774 + T::constant(20.0) * c796;
+            let c883: T = c775 + T::constant(20.0) * c809;
+            let c896: T = self.jac[8][0];
+            let c897: T = self.jac[8][1];
+            let c904: T = self.jac[8][2];
+            let c905: T = self.jac[8][3];
+            let c906: T = self.pen0_h[8][0];
+            let c907: T = self.pen0_h[8][1];
+            let c908: T = self.pen0_h[8][2];
+            let c909: T = self.pen0_g[8][0];
+            let c910: T = self.pen0_g[8][1];
+            let c912: T = c777 + T::constant(0.05) * c896;
+            let c914: T = c779 + T::constant(0.35) * c896;
+            let c916: T = c781 + T::constant(0.05) * c897;
+            let c918: T = c783 + T::constant(0.35) * c897;
+            let c931: T = self.obs[8][0] - reference.track[8][0];
+            let c932: T = T::constant(20.0) * c912;
+            let c937: T = T::constant(20.0) * c914;
+            let c944: T = self.obs[8][1] - reference.track[8][1];
+            let c945: T = T::constant(20.0) * c916;
+            let c950: T = T::constant(20.0) * c918;
+            let c957: T = self.obs[8][2] - reference.track[8][2];
+            let c969: T = c906 * c912 + c907 * c916;
+            let c975: T = c907 * c912 + c908 * c916;
+            let c1002: T = c867 + T::constant(0.0025000000000000005) * c904;
+            let c1004: T = c869 + T::constant(0.017499999999999998) * c904;
+            let c1006: T = c871 + T::constant(0.12249999999999998) * c904;
+            let c1010: T = c875 + T::constant(0.0025000000000000005) * c905;
+            let c1012: T = c877 + T::constant(0.017499999999999998) * c905;
+            let c1014: T = c879 + T::constant(0.12249999999999998) * c905;
+            let c1017: T = c909 + T::constant(20.0) * c931;
+            let c1018: T = c910 + T::constant(20.0) * c944;
+            let c1031: T = self.jac[9][0];
+            let c1032: T = self.jac[9][1];
+            let c1039: T = self.jac[9][2];
+            let c1040: T = self.jac[9][3];
+            let c1041: T = self.pen0_h[9][0];
+            let c1042: T = self.pen0_h[9][1];
+            let c1043: T = self.pen0_h[9][2];
+            let c1044: T = self.pen0_g[9][0];
+            let c1045: T = self.pen0_g[9][1];
+            let c1047: T = c912 + T::constant(0.05) * c1031;
+            let c1049: T = c914 + T::constant(0.39999999999999997) * c1031;
+            let c1051: T = c916 + T::constant(0.05) * c1032;
+            let c1053: T = c918 + T::constant(0.39999999999999997) * c1032;
+            let c1066: T = self.obs[9][0] - reference.track[9][0];
+            let c1067: T = T::constant(20.0) * c1047;
+            let c1072: T = T::constant(20.0) * c1049;
+            let c1079: T = self.obs[9][1] - reference.track[9][1];
+            let c1080: T = T::constant(20.0) * c1051;
+            let c1085: T = T::constant(20.0) * c1053;
+            let c1092: T = self.obs[9][2] - reference.track[9][2];
+            let c1104: T = c1041 * c1047 + c1042 * c1051;
+            let c1110: T = c1042 * c1047 + c1043 * c1051;
+            let c1137: T = c1002 + T::constant(0.0025000000000000005) * c1039;
+            let c1139: T = c1004 + T::constant(0.02) * c1039;
+            let c1141: T = c1006 + T::constant(0.15999999999999998) * c1039;
+            let c1145: T = c1010 + T::constant(0.0025000000000000005) * c1040;
+            let c1147: T = c1012 + T::constant(0.02) * c1040;
+            let c1149: T = c1014 + T::constant(0.15999999999999998) * c1040;
+            let c1152: T = c1044 + T::constant(20.0) * c1066;
+            let c1153: T = c1045 + T::constant(20.0) * c1079;
+            let c1166: T = self.jac[10][0];
+            let c1167: T = self.jac[10][1];
+            let c1174: T = self.jac[10][2];
+            let c1175: T = self.jac[10][3];
+            let c1176: T = self.pen0_h[10][0];
+            let c1177: T = self.pen0_h[10][1];
+            let c1178: T = self.pen0_h[10][2];
+            let c1179: T = self.pen0_g[10][0];
+            let c1180: T = self.pen0_g[10][1];
+            let c1182: T = c1047 + T::constant(0.05) * c1166;
+            let c1184: T = c1049 + T::constant(0.44999999999999996) * c1166;
+            let c1186: T = c1051 + T::constant(0.05) * c1167;
+            let c1188: T = c1053 + T::constant(0.44999999999999996) * c1167;
+            let c1201: T = self.obs[10][0] - reference.track[10][0];
+            let c1202: T = T::constant(20.0) * c1182;
+            let c1207: T = T::constant(20.0) * c1184;
+            let c1214: T = self.obs[10][1] - reference.track[10][1];
+            let c1215: T = T::constant(20.0) * c1186;
+            let c1220: T = T::constant(20.0) * c1188;
+            let c1227: T = self.obs[10][2] - reference.track[10][2];
+            let c1239: T = c1176 * c1182 + c1177 * c1186;
+            let c1245: T = c1177 * c1182 + c1178 * c1186;
+            let c1272: T = c1137 + T::constant(0.0025000000000000005) * c1174;
+            let c1274: T = c1139 + T::constant(0.0225) * c1174;
+            let c1276: T = c1141 + T::constant(0.20249999999999996) * c1174;
+            let c1280: T = c1145 + T::constant(0.0025000000000000005) * c1175;
+            let c1282: T = c1147 + T::constant(0.0225) * c1175;
+            let c1284: T = c1149 + T::constant(0.20249999999999996) * c1175;
+            let c1287: T = c1179 + T::constant(20.0) * c1201;
+            let c1288: T = c1180 + T::constant(20.0) * c1214;
+            let c1301: T = self.jac[11][0];
+            let c1302: T = self.jac[11][1];
+            let c1309: T = self.jac[11][2];
+            let c1310: T = self.jac[11][3];
+            let c1311: T = self.pen0_h[11][0];
+            let c1312: T = self.pen0_h[11][1];
+            let c1313: T = self.pen0_h[11][2];
+            let c1314: T = self.pen0_g[11][0];
+            let c1315: T = self.pen0_g[11][1];
+            let c1317: T = c1182 + T::constant(0.05) * c1301;
+            let c1319: T = c1184 + T::constant(0.49999999999999994) * c1301;
+            let c1321: T = c1186 + T::constant(0.05) * c1302;
+            let c1323: T = c1188 + T::constant(0.49999999999999994) * c1302;
+            let c1336: T = self.obs[11][0] - reference.track[11][0];
+            let c1337: T = T::constant(20.0) * c1317;
+            let c1342: T = T::constant(20.0) * c1319;
+            let c1349: T = self.obs[11][1] - reference.track[11][1];
+            let c1350: T = T::constant(20.0) * c1321;
+            let c1355: T = T::constant(20.0) * c1323;
+            let c1362: T = self.obs[11][2] - reference.track[11][2];
+            let c1374: T = c1311 * c1317 + c1312 * c1321;
+            let c1380: T = c1312 * c1317 + c1313 * c1321;
+            let c1407: T = c1272 + T::constant(0.0025000000000000005) * c1309;
+            let c1409: T = c1274 + T::constant(0.024999999999999998) * c1309;
+            let c1411: T = c1276 + T::constant(0.24999999999999994) * c1309;
+            let c1415: T = c1280 + T::constant(0.0025000000000000005) * c1310;
+            let c1417: T = c1282 + T::constant(0.024999999999999998) * c1310;
+            let c1419: T = c1284 + T::constant(0.24999999999999994) * c1310;
+            let c1422: T = c1314 + T::constant(20.0) * c1336;
+            let c1423: T = c1315 + T::constant(20.0) * c1349;
+            let c1436: T = self.jac[12][0];
+            let c1437: T = self.jac[12][1];
+            let c1444: T = self.jac[12][2];
+            let c1445: T = self.jac[12][3];
+            let c1446: T = self.pen0_h[12][0];
+            let c1447: T = self.pen0_h[12][1];
+            let c1448: T = self.pen0_h[12][2];
+            let c1449: T = self.pen0_g[12][0];
+            let c1450: T = self.pen0_g[12][1];
+            let c1452: T = c1317 + T::constant(0.05) * c1436;
+            let c1454: T = c1319 + T::constant(0.5499999999999999) * c1436;
+            let c1456: T = c1321 + T::constant(0.05) * c1437;
+            let c1458: T = c1323 + T::constant(0.5499999999999999) * c1437;
+            let c1471: T = self.obs[12][0] - reference.track[12][0];
+            let c1472: T = T::constant(20.0) * c1452;
+            let c1477: T = T::constant(20.0) * c1454;
+            let c1484: T = self.obs[12][1] - reference.track[12][1];
+            let c1485: T = T::constant(20.0) * c1456;
+            let c1490: T = T::constant(20.0) * c1458;
+            let c1497: T = self.obs[12][2] - reference.track[12][2];
+            let c1509: T = c1446 * c1452 + c1447 * c1456;
+            let c1515: T = c1447 * c1452 + c1448 * c1456;
+            let c1542: T = c1407 + T::constant(0.0025000000000000005) * c1444;
+            let c1544: T = c1409 + T::constant(0.027499999999999997) * c1444;
+            let c1546: T = c1411 + T::constant(0.30249999999999994) * c1444;
+            let c1550: T = c1415 + T::constant(0.0025000000000000005) * c1445;
+            let c1552: T = c1417 + T::constant(0.027499999999999997) * c1445;
+            let c1554: T = c1419 + T::constant(0.30249999999999994) * c1445;
+            let c1557: T = c1449 + T::constant(20.0) * c1471;
+            let c1558: T = c1450 + T::constant(20.0) * c1484;
+            let c1571: T = self.jac[13][0];
+            let c1572: T = self.jac[13][1];
+            let c1579: T = self.jac[13][2];
+            let c1580: T = self.jac[13][3];
+            let c1581: T = self.pen0_h[13][0];
+            let c1582: T = self.pen0_h[13][1];
+            let c1583: T = self.pen0_h[13][2];
+            let c1584: T = self.pen0_g[13][0];
+            let c1585: T = self.pen0_g[13][1];
+            let c1587: T = c1452 + T::constant(0.05) * c1571;
+            let c1589: T = c1454 + T::constant(0.6) * c1571;
+            let c1591: T = c1456 + T::constant(0.05) * c1572;
+            let c1593: T = c1458 + T::constant(0.6) * c1572;
+            let c1606: T = self.obs[13][0] - reference.track[13][0];
+            let c1607: T = T::constant(20.0) * c1587;
+            let c1612: T = T::constant(20.0) * c1589;
+            let c1619: T = self.obs[13][1] - reference.track[13][1];
+            let c1620: T = T::constant(20.0) * c1591;
+            let c1625: T = T::constant(20.0) * c1593;
+            let c1632: T = self.obs[13][2] - reference.track[13][2];
+            let c1644: T = c1581 * c1587 + c1582 * c1591;
+            let c1650: T = c1582 * c1587 + c1583 * c1591;
+            let c1677: T = c1542 + T::constant(0.0025000000000000005) * c1579;
+            let c1679: T = c1544 + T::constant(0.03) * c1579;
+            let c1681: T = c1546 + T::constant(0.36) * c1579;
+            let c1685: T = c1550 + T::constant(0.0025000000000000005) * c1580;
+            let c1687: T = c1552 + T::constant(0.03) * c1580;
+            let c1689: T = c1554 + T::constant(0.36) * c1580;
+            let c1692: T = c1584 + T::constant(20.0) * c1606;
+            let c1693: T = c1585 + T::constant(20.0) * c1619;
+            let c1706: T = self.jac[14][0];
+            let c1707: T = self.jac[14][1];
+            let c1714: T = self.jac[14][2];
+            let c1715: T = self.jac[14][3];
+            let c1716: T = self.pen0_h[14][0];
+            let c1717: T = self.pen0_h[14][1];
+            let c1718: T = self.pen0_h[14][2];
+            let c1719: T = self.pen0_g[14][0];
+            let c1720: T = self.pen0_g[14][1];
+            let c1722: T = c1587 + T::constant(0.05) * c1706;
+            let c1724: T = c1589 + T::constant(0.65) * c1706;
+            let c1726: T = c1591 + T::constant(0.05) * c1707;
+            let c1728: T = c1593 + T::constant(0.65) * c1707;
+            let c1741: T = self.obs[14][0] - reference.track[14][0];
+            let c1742: T = T::constant(20.0) * c1722;
+            let c1747: T = T::constant(20.0) * c1724;
+            let c1754: T = self.obs[14][1] - reference.track[14][1];
+            let c1755: T = T::constant(20.0) * c1726;
+            let c1760: T = T::constant(20.0) * c1728;
+            let c1767: T = self.obs[14][2] - reference.track[14][2];
+            let c1779: T = c1716 * c1722 + c1717 * c1726;
+            let c1785: T = c1717 * c1722 + c1718 * c1726;
+            let c1792: T = c7 + moves[0][0] * T::constant(0.2)
+                + T::constant(0.05) * (self.obs[0][2] - reference.track[0][2])
+                + c43 * c67 + c44 * c72 + c78 + c56 * c58 + c57 * c59 + c139 * c140
+                + c151 * c152 + T::constant(0.05) * c163 + c121 * c124 + c122 * c126
+                + c259 * c260 + c272 * c273 + T::constant(0.05) * c285 + c237 * c240
+                + c238 * c244 + c392 * c393 + c405 * c406 + T::constant(0.05) * c418
+                + c372 * c375 + c373 * c379 + c526 * c527 + c539 * c540
+                + T::constant(0.05) * c552 + c504 * c507 + c505 * c511 + c661 * c662
+                + c674 * c675 + T::constant(0.05) * c687 + c639 * c642 + c640 * c646
+                + c796 * c797 + c809 * c810 + T::constant(0.05) * c822 + c774 * c777
+                + c775 * c781 + c931 * c932 + c944 * c945 + T::constant(0.05) * c957
+                + c909 * c912 + c910 * c916 + c1066 * c1067 + c1079 * c1080
+                + T::constant(0.05) * c1092 + c1044 * c1047 + c1045 * c1051
+                + c1201 * c1202 + c1214 * c1215 + T::constant(0.05) * c1227
+                + c1179 * c1182 + c1180 * c1186 + c1336 * c1337 + c1349 * c1350
+                + T::constant(0.05) * c1362 + c1314 * c1317 + c1315 * c1321
+                + c1471 * c1472 + c1484 * c1485 + T::constant(0.05) * c1497
+                + c1449 * c1452 + c1450 * c1456 + c1606 * c1607 + c1619 * c1620
+                + T::constant(0.05) * c1632 + c1584 * c1587 + c1585 * c1591
+                + c1741 * c1742 + c1754 * c1755 + T::constant(0.05) * c1767
+                + c1719 * c1722 + c1720 * c1726;
+            let c1800: T = c7 + moves[1][0] * T::constant(0.2) + c78 + c108 * c139
+                + c109 * c151 + T::constant(0.1) * c163 + c121 * c123 + c122 * c125
+                + c259 * c265 + c272 * c278 + T::constant(0.15000000000000002) * c285
+                + c237 * c242 + c238 * c246 + c392 * c398 + c405 * c411
+                + T::constant(0.2) * c418 + c372 * c377 + c373 * c381 + c526 * c532
+                + c539 * c545 + T::constant(0.25) * c552 + c504 * c509 + c505 * c513
+                + c661 * c667 + c674 * c680 + T::constant(0.3) * c687 + c639 * c644
+                + c640 * c648 + c796 * c802 + c809 * c815 + T::constant(0.35) * c822
+                + c774 * c779 + c775 * c783 + c931 * c937 + c944 * c950
+                + T::constant(0.39999999999999997) * c957 + c909 * c914 + c910 * c918
+                + c1066 * c1072 + c1079 * c1085
+                + T::constant(0.44999999999999996) * c1092 + c1044 * c1049
+                + c1045 * c1053 + c1201 * c1207 + c1214 * c1220
+                + T::constant(0.49999999999999994) * c1227 + c1179 * c1184
+                + c1180 * c1188 + c1336 * c1342 + c1349 * c1355
+                + T::constant(0.5499999999999999) * c1362 + c1314 * c1319 + c1315 * c1323
+                + c1471 * c1477 + c1484 * c1490 + T::constant(0.6) * c1497
+                + c1449 * c1454 + c1450 * c1458 + c1606 * c1612 + c1619 * c1625
+                + T::constant(0.65) * c1632 + c1584 * c1589 + c1585 * c1593
+                + c1741 * c1747 + c1754 * c1760 + T::constant(0.7000000000000001) * c1767
+                + c1719 * c1724 + c1720 * c1728;
+            let c1827: T = c1719 + T::constant(20.0) * c1741;
+            let c1828: T = c1720 + T::constant(20.0) * c1754;
+            let c1838: T = T::constant(0.0025000000000000005)
+                + (T::constant(0.0025000000000000005)
+                    + (T::constant(0.0025000000000000005)
+                        + (T::constant(0.0025000000000000005)
+                            + (T::constant(0.0025000000000000005)
+                                + (T::constant(0.0025000000000000005)
+                                    + (T::constant(0.0025000000000000005)
+                                        + (T::constant(0.0025000000000000005)
+                                            + (T::constant(0.0025000000000000005)
+                                                + (T::constant(0.0025000000000000005)
+                                                    + (T::constant(0.0025000000000000005)
+                                                        + (T::constant(0.0025000000000000005)
+                                                            + (T::constant(0.0025000000000000005)
+                                                                + (T::constant(0.0025000000000000005)
+                                                                    + (T::constant(0.2025) + c43 * c58 + c44 * c59)
+                                                                    + c58 * (self.pen0_h[1][0] * c58 + c54 * c59)
+                                                                    + c59 * (c54 * c58 + self.pen0_h[1][2] * c59)
+                                                                    + (c97 * (c56 + T::constant(20.0) * c67)
+                                                                        + c99 * (c57 + T::constant(20.0) * c72)) + c124 * c140
+                                                                    + c126 * c152) + c124 * c175 + c126 * c181
+                                                                + (c207 * c213 + c210 * c214) + c240 * c260 + c244 * c273)
+                                                            + c240 * c297 + c244 * c303 + (c330 * c345 + c338 * c346)
+                                                            + c375 * c393 + c379 * c406) + c375 * c429 + c379 * c435
+                                                        + (c462 * c477 + c470 * c478) + c507 * c527 + c511 * c540)
+                                                    + c507 * c564 + c511 * c570 + (c597 * c612 + c605 * c613)
+                                                    + c642 * c662 + c646 * c675) + c642 * c699 + c646 * c705
+                                                + (c732 * c747 + c740 * c748) + c777 * c797 + c781 * c810)
+                                            + c777 * c834 + c781 * c840 + (c867 * c882 + c875 * c883)
+                                            + c912 * c932 + c916 * c945) + c912 * c969 + c916 * c975
+                                        + (c1002 * c1017 + c1010 * c1018) + c1047 * c1067
+                                        + c1051 * c1080) + c1047 * c1104 + c1051 * c1110
+                                    + (c1137 * c1152 + c1145 * c1153) + c1182 * c1202
+                                    + c1186 * c1215) + c1182 * c1239 + c1186 * c1245
+                                + (c1272 * c1287 + c1280 * c1288) + c1317 * c1337
+                                + c1321 * c1350) + c1317 * c1374 + c1321 * c1380
+                            + (c1407 * c1422 + c1415 * c1423) + c1452 * c1472
+                            + c1456 * c1485) + c1452 * c1509 + c1456 * c1515
+                        + (c1542 * c1557 + c1550 * c1558) + c1587 * c1607
+                        + c1591 * c1620) + c1587 * c1644 + c1591 * c1650
+                    + (c1677 * c1692 + c1685 * c1693) + c1722 * c1742 + c1726 * c1755)
+                + c1722 * c1779 + c1726 * c1785
+                + ((c1677 + T::constant(0.0025000000000000005) * c1714) * c1827
+                    + (c1685 + T::constant(0.0025000000000000005) * c1715) * c1828);
+            let c1839: T = T::constant(0.010000000000000002)
+                + (T::constant(0.0025000000000000005) + c108 * c124 + c109 * c126
+                    + T::constant(0.005000000000000001) + c123 * c175 + c125 * c181
+                    + c220 + c240 * c265 + c244 * c278
+                    + T::constant(0.0075000000000000015) + c242 * c297 + c246 * c303
+                    + (c332 * c345 + c340 * c346) + c375 * c398 + c379 * c411)
+                + c377 * c429 + c381 * c435 + (c464 * c477 + c472 * c478) + c507 * c532
+                + c511 * c545 + T::constant(0.0125) + c509 * c564 + c513 * c570
+                + (c599 * c612 + c607 * c613) + c642 * c667 + c646 * c680
+                + T::constant(0.015) + c644 * c699 + c648 * c705
+                + (c734 * c747 + c742 * c748) + c777 * c802 + c781 * c815
+                + T::constant(0.017499999999999998) + c779 * c834 + c783 * c840
+                + (c869 * c882 + c877 * c883) + c912 * c937 + c916 * c950
+                + T::constant(0.02) + c914 * c969 + c918 * c975
+                + (c1004 * c1017 + c1012 * c1018) + c1047 * c1072 + c1051 * c1085
+                + T::constant(0.0225) + c1049 * c1104 + c1053 * c1110
+                + (c1139 * c1152 + c1147 * c1153) + c1182 * c1207 + c1186 * c1220
+                + T::constant(0.024999999999999998) + c1184 * c1239 + c1188 * c1245
+                + (c1274 * c1287 + c1282 * c1288) + c1317 * c1342 + c1321 * c1355
+                + T::constant(0.027499999999999997) + c1319 * c1374 + c1323 * c1380
+                + (c1409 * c1422 + c1417 * c1423) + c1452 * c1477 + c1456 * c1490
+                + T::constant(0.03) + c1454 * c1509 + c1458 * c1515
+                + (c1544 * c1557 + c1552 * c1558) + c1587 * c1612 + c1591 * c1625
+                + T::constant(0.0325) + c1589 * c1644 + c1593 * c1650
+                + (c1679 * c1692 + c1687 * c1693) + c1722 * c1747 + c1726 * c1760
+                + T::constant(0.035) + c1724 * c1779 + c1728 * c1785
+                + ((c1679 + T::constant(0.0325) * c1714) * c1827
+                    + (c1687 + T::constant(0.0325) * c1715) * c1828);
+            let c1840: T = T::constant(0.2025) + c108 * c123 + c109 * c125
+                + T::constant(0.010000000000000002) + c123 * (c118 * c123 + c119 * c125)
+                + c125 * (c119 * c123 + c120 * c125) + c220 + c242 * c265 + c246 * c278
+                + T::constant(0.022500000000000006) + c242 * (c234 * c242 + c235 * c246)
+                + c246 * (c235 * c242 + c236 * c246) + (c334 * c345 + c342 * c346)
+                + c377 * c398 + c381 * c411 + T::constant(0.04000000000000001)
+                + c377 * (c369 * c377 + c370 * c381) + c381 * (c370 * c377 + c371 * c381)
+                + (c466 * c477 + c474 * c478) + c509 * c532 + c513 * c545
+                + T::constant(0.0625) + c509 * (c501 * c509 + c502 * c513)
+                + c513 * (c502 * c509 + c503 * c513) + (c601 * c612 + c609 * c613)
+                + c644 * c667 + c648 * c680 + T::constant(0.09)
+                + c644 * (c636 * c644 + c637 * c648) + c648 * (c637 * c644 + c638 * c648)
+                + (c736 * c747 + c744 * c748) + c779 * c802 + c783 * c815
+                + T::constant(0.12249999999999998) + c779 * (c771 * c779 + c772 * c783)
+                + c783 * (c772 * c779 + c773 * c783) + (c871 * c882 + c879 * c883)
+                + c914 * c937 + c918 * c950 + T::constant(0.15999999999999998)
+                + c914 * (c906 * c914 + c907 * c918) + c918 * (c907 * c914 + c908 * c918)
+                + (c1006 * c1017 + c1014 * c1018) + c1049 * c1072 + c1053 * c1085
+                + T::constant(0.20249999999999996)
+                + c1049 * (c1041 * c1049 + c1042 * c1053)
+                + c1053 * (c1042 * c1049 + c1043 * c1053)
+                + (c1141 * c1152 + c1149 * c1153) + c1184 * c1207 + c1188 * c1220
+                + T::constant(0.24999999999999994)
+                + c1184 * (c1176 * c1184 + c1177 * c1188)
+                + c1188 * (c1177 * c1184 + c1178 * c1188)
+                + (c1276 * c1287 + c1284 * c1288) + c1319 * c1342 + c1323 * c1355
+                + T::constant(0.30249999999999994)
+                + c1319 * (c1311 * c1319 + c1312 * c1323)
+                + c1323 * (c1312 * c1319 + c1313 * c1323)
+                + (c1411 * c1422 + c1419 * c1423) + c1454 * c1477 + c1458 * c1490
+                + T::constant(0.36) + c1454 * (c1446 * c1454 + c1447 * c1458)
+                + c1458 * (c1447 * c1454 + c1448 * c1458)
+                + (c1546 * c1557 + c1554 * c1558) + c1589 * c1612 + c1593 * c1625
+                + T::constant(0.42250000000000004)
+                + c1589 * (c1581 * c1589 + c1582 * c1593)
+                + c1593 * (c1582 * c1589 + c1583 * c1593)
+                + (c1681 * c1692 + c1689 * c1693) + c1724 * c1747 + c1728 * c1760
+                + T::constant(0.4900000000000001)
+                + c1724 * (c1716 * c1724 + c1717 * c1728)
+                + c1728 * (c1717 * c1724 + c1718 * c1728)
+                + ((c1681 + T::constant(0.42250000000000004) * c1714) * c1827
+                    + (c1689 + T::constant(0.42250000000000004) * c1715) * c1828);
+            qp.h[0][0] = c1838;
+            qp.h[1][0] = c1839;
+            qp.h[0][1] = c1839;
+            qp.h[1][1] = c1840;
+            qp.g[0] = c1792;
+            qp.g[1] = c1800;
         }
     }
     #[inline(always)]
@@ -2408,8 +1169,8 @@ for AsrReplannerKernels<T> {
     ) {
         let p = params.scalars();
         let uprev = reference.previous_input.to_array();
-        let lo: [T; 1usize] = [<T as ::mpc_runtime::Scalar>::constant(-0.5)];
-        let hi: [T; 1usize] = [<T as ::mpc_runtime::Scalar>::constant(0.5)];
+        let lo: [T; 1usize] = [T::constant(-0.5)];
+        let hi: [T; 1usize] = [T::constant(0.5)];
         for j in 0..2usize {
             for i in 0..1usize {
                 qp.lb[j * 1usize + i] = lo[i];
@@ -2450,11 +1211,11 @@ for AsrReplannerKernels<T> {
             self.jac[k] = jac;
             let (obs, obs_jac) = AsrReplanner::observe(&next, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let e = obs[2usize] - reference.track[k][2usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(0.5) * e * e;
+            cost += T::constant(0.5) * e * e;
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
             self.obs[k] = obs;
@@ -2479,31 +1240,13 @@ for AsrReplannerKernels<T> {
         for k in (0..15usize).rev() {
             let obs = &self.obs[k];
             let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
-            dy[0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(20.0)
-                    * (obs[0usize] - reference.track[k][0usize]);
-            dy[1usize]
-                += <T as ::mpc_runtime::Scalar>::constant(20.0)
-                    * (obs[1usize] - reference.track[k][1usize]);
-            dy[2usize]
-                += <T as ::mpc_runtime::Scalar>::constant(1.0)
-                    * (obs[2usize] - reference.track[k][2usize]);
+            dy[0usize] += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
+            dy[1usize] += T::constant(20.0) * (obs[1usize] - reference.track[k][1usize]);
+            dy[2usize] += T::constant(1.0) * (obs[2usize] - reference.track[k][2usize]);
             let c: [[T; 3usize]; 3usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                ],
+                [T::constant(1.0), T::constant(0.0), T::constant(0.0)],
+                [T::constant(0.0), T::constant(1.0), T::constant(0.0)],
+                [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
             ];
             for o in 0..3usize {
                 for i in 0..3usize {
@@ -2514,9 +1257,9 @@ for AsrReplannerKernels<T> {
                 lambda[*s] += self.pen0_g[k][i];
             }
             let b: [[T; 1usize]; 3usize] = [
-                [<T as ::mpc_runtime::Scalar>::constant(0.0)],
-                [<T as ::mpc_runtime::Scalar>::constant(0.0)],
-                [<T as ::mpc_runtime::Scalar>::constant(0.05)],
+                [T::constant(0.0)],
+                [T::constant(0.0)],
+                [T::constant(0.05)],
             ];
             let m = k.min(1usize);
             for i in 0..1usize {
@@ -2525,21 +1268,9 @@ for AsrReplannerKernels<T> {
                 }
             }
             let a: [[T; 3usize]; 3usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    self.jac[k][0usize],
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    self.jac[k][1usize],
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                ],
+                [T::constant(1.0), T::constant(0.0), self.jac[k][0usize]],
+                [T::constant(0.0), T::constant(1.0), self.jac[k][1usize]],
+                [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
             ];
             lambda = ::core::array::from_fn(|i| {
                 let mut s = <T as ::mpc_runtime::Real>::ZERO;
@@ -2552,23 +1283,18 @@ for AsrReplannerKernels<T> {
         for j in 0..2usize {
             let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
             grad[j * 1usize + 0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.2)
-                    * (moves[j][0usize] - uref[0usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0)
-                        * (moves[j][0usize] - previous);
+                += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                    + T::constant(0.0) * (moves[j][0usize] - previous);
             if j > 0 {
                 grad[(j - 1) * 1usize + 0usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.0)
-                        * (moves[j][0usize] - previous);
+                    -= T::constant(0.0) * (moves[j][0usize] - previous);
             }
         }
         for j in 0..2usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
         }
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -2596,11 +1322,11 @@ for AsrReplannerKernels<T> {
             states[k] = x;
             let obs = AsrReplanner::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let e = obs[2usize] - reference.track[k][2usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(0.5) * e * e;
+            cost += T::constant(0.5) * e * e;
             for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
                 cost += AsrReplanner::penalty0_value(&x, &p, &e);
             }
@@ -2609,9 +1335,7 @@ for AsrReplannerKernels<T> {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
         }
         (cost, states)
     }

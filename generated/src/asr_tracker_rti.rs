@@ -204,40 +204,25 @@ impl AsrTrackerRti {
         u: &[S; 4usize],
         p: &[S; 4usize],
     ) -> [S; 5usize] {
-        let t2: S = x[2usize];
-        let t3: S = x[3usize];
-        let t4: S = x[4usize];
-        let t5: S = u[0usize];
-        let t6: S = u[1usize];
-        let t7: S = u[2usize];
-        let t8: S = u[3usize];
-        let t11: S = p[2usize];
-        let t12: S = p[3usize];
-        let t13: S = t5 + t6;
-        let t14: S = t7 + t13;
-        let t15: S = t8 + t14;
-        let t17: S = t7 + t8;
-        let t18: S = t17 - t5;
-        let t19: S = t18 - t6;
-        let t20: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t19;
-        let t21: S = ::mpc_runtime::Scalar::cos(t2);
-        let t22: S = t3 * t21;
-        let t23: S = t11 + t22;
-        let t24: S = ::mpc_runtime::Scalar::sin(t2);
-        let t25: S = t3 * t24;
-        let t26: S = t12 + t25;
-        let t29: S = ::mpc_runtime::Scalar::abs(t3);
-        let t30: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t29;
-        let t31: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t30;
-        let t32: S = t3 * t31;
-        let t33: S = t15 - t32;
-        let t35: S = t33 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t38: S = ::mpc_runtime::Scalar::abs(t4);
-        let t39: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t38;
-        let t40: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t39;
-        let t41: S = t4 * t40;
-        let t42: S = t20 - t41;
-        let t44: S = t42 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
+        let t2: S = x[2];
+        let t3: S = x[3];
+        let t4: S = x[4];
+        let t5: S = u[0];
+        let t6: S = u[1];
+        let t7: S = u[2];
+        let t8: S = u[3];
+        let t23: S = p[2] + t3 * ::mpc_runtime::Scalar::cos(t2);
+        let t26: S = p[3] + t3 * ::mpc_runtime::Scalar::sin(t2);
+        let t35: S = (t8 + (t7 + (t5 + t6))
+            - t3
+                * (S::constant(4.818)
+                    + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t3)))
+            / S::constant(0.4212);
+        let t44: S = (S::constant(0.1) * (t7 + t8 - t5 - t6)
+            - t4
+                * (S::constant(0.1225)
+                    + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t4)))
+            / S::constant(0.0021);
         [t23, t26, t4, t35, t44]
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
@@ -247,649 +232,363 @@ impl AsrTrackerRti {
         u: &[S; 4usize],
         p: &[S; 4usize],
     ) -> [S; 5usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t3: S = x[3usize];
-        let t4: S = x[4usize];
-        let t5: S = u[0usize];
-        let t6: S = u[1usize];
-        let t7: S = u[2usize];
-        let t8: S = u[3usize];
-        let t11: S = p[2usize];
-        let t12: S = p[3usize];
-        let t13: S = t5 + t6;
-        let t14: S = t7 + t13;
-        let t15: S = t8 + t14;
-        let t17: S = t7 + t8;
-        let t18: S = t17 - t5;
-        let t19: S = t18 - t6;
-        let t20: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t19;
-        let t21: S = ::mpc_runtime::Scalar::cos(t2);
-        let t22: S = t3 * t21;
-        let t23: S = t11 + t22;
-        let t24: S = ::mpc_runtime::Scalar::sin(t2);
-        let t25: S = t3 * t24;
-        let t26: S = t12 + t25;
-        let t29: S = ::mpc_runtime::Scalar::abs(t3);
-        let t30: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t29;
-        let t31: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t30;
-        let t32: S = t3 * t31;
-        let t33: S = t15 - t32;
-        let t35: S = t33 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t38: S = ::mpc_runtime::Scalar::abs(t4);
-        let t39: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t38;
-        let t40: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t39;
-        let t41: S = t4 * t40;
-        let t42: S = t20 - t41;
-        let t44: S = t42 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t50: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.005);
-        let t51: S = t2 + t50;
-        let t52: S = t35 * <S as ::mpc_runtime::Scalar>::constant(0.005);
-        let t53: S = t3 + t52;
-        let t54: S = t44 * <S as ::mpc_runtime::Scalar>::constant(0.005);
-        let t55: S = t4 + t54;
-        let t56: S = ::mpc_runtime::Scalar::cos(t51);
-        let t57: S = t53 * t56;
-        let t58: S = t11 + t57;
-        let t59: S = ::mpc_runtime::Scalar::sin(t51);
-        let t60: S = t53 * t59;
-        let t61: S = t12 + t60;
-        let t62: S = ::mpc_runtime::Scalar::abs(t53);
-        let t63: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t62;
-        let t64: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t63;
-        let t65: S = t53 * t64;
-        let t66: S = t15 - t65;
-        let t67: S = t66 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t68: S = ::mpc_runtime::Scalar::abs(t55);
-        let t69: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t68;
-        let t70: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t69;
-        let t71: S = t55 * t70;
-        let t72: S = t20 - t71;
-        let t73: S = t72 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t78: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t55;
-        let t79: S = t2 + t78;
-        let t80: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t67;
-        let t81: S = t3 + t80;
-        let t82: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t73;
-        let t83: S = t4 + t82;
-        let t84: S = ::mpc_runtime::Scalar::cos(t79);
-        let t85: S = t81 * t84;
-        let t86: S = t11 + t85;
-        let t87: S = ::mpc_runtime::Scalar::sin(t79);
-        let t88: S = t81 * t87;
-        let t89: S = t12 + t88;
-        let t90: S = ::mpc_runtime::Scalar::abs(t81);
-        let t91: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t90;
-        let t92: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t91;
-        let t93: S = t81 * t92;
-        let t94: S = t15 - t93;
-        let t95: S = t94 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t96: S = ::mpc_runtime::Scalar::abs(t83);
-        let t97: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t96;
-        let t98: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t97;
-        let t99: S = t83 * t98;
-        let t100: S = t20 - t99;
-        let t101: S = t100 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t107: S = t83 * <S as ::mpc_runtime::Scalar>::constant(0.01);
-        let t108: S = t2 + t107;
-        let t109: S = t95 * <S as ::mpc_runtime::Scalar>::constant(0.01);
-        let t110: S = t3 + t109;
-        let t111: S = t101 * <S as ::mpc_runtime::Scalar>::constant(0.01);
-        let t112: S = t4 + t111;
-        let t113: S = ::mpc_runtime::Scalar::cos(t108);
-        let t114: S = t110 * t113;
-        let t115: S = t11 + t114;
-        let t116: S = ::mpc_runtime::Scalar::sin(t108);
-        let t117: S = t110 * t116;
-        let t118: S = t12 + t117;
-        let t119: S = ::mpc_runtime::Scalar::abs(t110);
-        let t120: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t119;
-        let t121: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t120;
-        let t122: S = t110 * t121;
-        let t123: S = t15 - t122;
-        let t124: S = t123 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t125: S = ::mpc_runtime::Scalar::abs(t112);
-        let t126: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t125;
-        let t127: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t126;
-        let t128: S = t112 * t127;
-        let t129: S = t20 - t128;
-        let t130: S = t129 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t131: S = t58 + t86;
-        let t133: S = t131 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t134: S = t23 + t133;
-        let t135: S = t115 + t134;
-        let t137: S = t135
-            * <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668);
-        let t138: S = t0 + t137;
-        let t139: S = t61 + t89;
-        let t140: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t139;
-        let t141: S = t26 + t140;
-        let t142: S = t118 + t141;
-        let t143: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t142;
-        let t144: S = t1 + t143;
-        let t145: S = t55 + t83;
-        let t146: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t145;
-        let t147: S = t4 + t146;
-        let t148: S = t112 + t147;
-        let t149: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t148;
-        let t150: S = t2 + t149;
-        let t151: S = t67 + t95;
-        let t152: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t151;
-        let t153: S = t35 + t152;
-        let t154: S = t124 + t153;
-        let t155: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t154;
-        let t156: S = t3 + t155;
-        let t157: S = t73 + t101;
-        let t158: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t157;
-        let t159: S = t44 + t158;
-        let t160: S = t130 + t159;
-        let t161: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t160;
-        let t162: S = t4 + t161;
-        let t163: S = ::mpc_runtime::Scalar::cos(t150);
-        let t164: S = t156 * t163;
-        let t165: S = t11 + t164;
-        let t166: S = ::mpc_runtime::Scalar::sin(t150);
-        let t167: S = t156 * t166;
-        let t168: S = t12 + t167;
-        let t169: S = ::mpc_runtime::Scalar::abs(t156);
-        let t170: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t169;
-        let t171: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t170;
-        let t172: S = t156 * t171;
-        let t173: S = t15 - t172;
-        let t174: S = t173 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t175: S = ::mpc_runtime::Scalar::abs(t162);
-        let t176: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t175;
-        let t177: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t176;
-        let t178: S = t162 * t177;
-        let t179: S = t20 - t178;
-        let t180: S = t179 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t185: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t162;
-        let t186: S = t150 + t185;
-        let t187: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t174;
-        let t188: S = t156 + t187;
-        let t189: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t180;
-        let t190: S = t162 + t189;
-        let t191: S = ::mpc_runtime::Scalar::cos(t186);
-        let t192: S = t188 * t191;
-        let t193: S = t11 + t192;
-        let t194: S = ::mpc_runtime::Scalar::sin(t186);
-        let t195: S = t188 * t194;
-        let t196: S = t12 + t195;
-        let t197: S = ::mpc_runtime::Scalar::abs(t188);
-        let t198: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t197;
-        let t199: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t198;
-        let t200: S = t188 * t199;
-        let t201: S = t15 - t200;
-        let t202: S = t201 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t203: S = ::mpc_runtime::Scalar::abs(t190);
-        let t204: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t203;
-        let t205: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t204;
-        let t206: S = t190 * t205;
-        let t207: S = t20 - t206;
-        let t208: S = t207 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t213: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t190;
-        let t214: S = t150 + t213;
-        let t215: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t202;
-        let t216: S = t156 + t215;
-        let t217: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t208;
-        let t218: S = t162 + t217;
-        let t219: S = ::mpc_runtime::Scalar::cos(t214);
-        let t220: S = t216 * t219;
-        let t221: S = t11 + t220;
-        let t222: S = ::mpc_runtime::Scalar::sin(t214);
-        let t223: S = t216 * t222;
-        let t224: S = t12 + t223;
-        let t225: S = ::mpc_runtime::Scalar::abs(t216);
-        let t226: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t225;
-        let t227: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t226;
-        let t228: S = t216 * t227;
-        let t229: S = t15 - t228;
-        let t230: S = t229 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t231: S = ::mpc_runtime::Scalar::abs(t218);
-        let t232: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t231;
-        let t233: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t232;
-        let t234: S = t218 * t233;
-        let t235: S = t20 - t234;
-        let t236: S = t235 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t241: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t218;
-        let t242: S = t150 + t241;
-        let t243: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t230;
-        let t244: S = t156 + t243;
-        let t245: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t236;
-        let t246: S = t162 + t245;
-        let t247: S = ::mpc_runtime::Scalar::cos(t242);
-        let t248: S = t244 * t247;
-        let t249: S = t11 + t248;
-        let t250: S = ::mpc_runtime::Scalar::sin(t242);
-        let t251: S = t244 * t250;
-        let t252: S = t12 + t251;
-        let t253: S = ::mpc_runtime::Scalar::abs(t244);
-        let t254: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t253;
-        let t255: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t254;
-        let t256: S = t244 * t255;
-        let t257: S = t15 - t256;
-        let t258: S = t257 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t259: S = ::mpc_runtime::Scalar::abs(t246);
-        let t260: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t259;
-        let t261: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t260;
-        let t262: S = t246 * t261;
-        let t263: S = t20 - t262;
-        let t264: S = t263 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t265: S = t193 + t221;
-        let t266: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t265;
-        let t267: S = t165 + t266;
-        let t268: S = t249 + t267;
-        let t269: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t268;
-        let t270: S = t138 + t269;
-        let t271: S = t196 + t224;
-        let t272: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t271;
-        let t273: S = t168 + t272;
-        let t274: S = t252 + t273;
-        let t275: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t274;
-        let t276: S = t144 + t275;
-        let t277: S = t190 + t218;
-        let t278: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t277;
-        let t279: S = t162 + t278;
-        let t280: S = t246 + t279;
-        let t281: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t280;
-        let t282: S = t150 + t281;
-        let t283: S = t202 + t230;
-        let t284: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t283;
-        let t285: S = t174 + t284;
-        let t286: S = t258 + t285;
-        let t287: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t286;
-        let t288: S = t156 + t287;
-        let t289: S = t208 + t236;
-        let t290: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t289;
-        let t291: S = t180 + t290;
-        let t292: S = t264 + t291;
-        let t293: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t292;
-        let t294: S = t162 + t293;
-        let t295: S = ::mpc_runtime::Scalar::cos(t282);
-        let t296: S = t288 * t295;
-        let t297: S = t11 + t296;
-        let t298: S = ::mpc_runtime::Scalar::sin(t282);
-        let t299: S = t288 * t298;
-        let t300: S = t12 + t299;
-        let t301: S = ::mpc_runtime::Scalar::abs(t288);
-        let t302: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t301;
-        let t303: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t302;
-        let t304: S = t288 * t303;
-        let t305: S = t15 - t304;
-        let t306: S = t305 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t307: S = ::mpc_runtime::Scalar::abs(t294);
-        let t308: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t307;
-        let t309: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t308;
-        let t310: S = t294 * t309;
-        let t311: S = t20 - t310;
-        let t312: S = t311 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t317: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t294;
-        let t318: S = t282 + t317;
-        let t319: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t306;
-        let t320: S = t288 + t319;
-        let t321: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t312;
-        let t322: S = t294 + t321;
-        let t323: S = ::mpc_runtime::Scalar::cos(t318);
-        let t324: S = t320 * t323;
-        let t325: S = t11 + t324;
-        let t326: S = ::mpc_runtime::Scalar::sin(t318);
-        let t327: S = t320 * t326;
-        let t328: S = t12 + t327;
-        let t329: S = ::mpc_runtime::Scalar::abs(t320);
-        let t330: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t329;
-        let t331: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t330;
-        let t332: S = t320 * t331;
-        let t333: S = t15 - t332;
-        let t334: S = t333 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t335: S = ::mpc_runtime::Scalar::abs(t322);
-        let t336: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t335;
-        let t337: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t336;
-        let t338: S = t322 * t337;
-        let t339: S = t20 - t338;
-        let t340: S = t339 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t345: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t322;
-        let t346: S = t282 + t345;
-        let t347: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t334;
-        let t348: S = t288 + t347;
-        let t349: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t340;
-        let t350: S = t294 + t349;
-        let t351: S = ::mpc_runtime::Scalar::cos(t346);
-        let t352: S = t348 * t351;
-        let t353: S = t11 + t352;
-        let t354: S = ::mpc_runtime::Scalar::sin(t346);
-        let t355: S = t348 * t354;
-        let t356: S = t12 + t355;
-        let t357: S = ::mpc_runtime::Scalar::abs(t348);
-        let t358: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t357;
-        let t359: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t358;
-        let t360: S = t348 * t359;
-        let t361: S = t15 - t360;
-        let t362: S = t361 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t363: S = ::mpc_runtime::Scalar::abs(t350);
-        let t364: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t363;
-        let t365: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t364;
-        let t366: S = t350 * t365;
-        let t367: S = t20 - t366;
-        let t368: S = t367 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t373: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t350;
-        let t374: S = t282 + t373;
-        let t375: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t362;
-        let t376: S = t288 + t375;
-        let t377: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t368;
-        let t378: S = t294 + t377;
-        let t379: S = ::mpc_runtime::Scalar::cos(t374);
-        let t380: S = t376 * t379;
-        let t381: S = t11 + t380;
-        let t382: S = ::mpc_runtime::Scalar::sin(t374);
-        let t383: S = t376 * t382;
-        let t384: S = t12 + t383;
-        let t385: S = ::mpc_runtime::Scalar::abs(t376);
-        let t386: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t385;
-        let t387: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t386;
-        let t388: S = t376 * t387;
-        let t389: S = t15 - t388;
-        let t390: S = t389 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t391: S = ::mpc_runtime::Scalar::abs(t378);
-        let t392: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t391;
-        let t393: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t392;
-        let t394: S = t378 * t393;
-        let t395: S = t20 - t394;
-        let t396: S = t395 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t397: S = t325 + t353;
-        let t398: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t397;
-        let t399: S = t297 + t398;
-        let t400: S = t381 + t399;
-        let t401: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t400;
-        let t402: S = t270 + t401;
-        let t403: S = t328 + t356;
-        let t404: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t403;
-        let t405: S = t300 + t404;
-        let t406: S = t384 + t405;
-        let t407: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t406;
-        let t408: S = t276 + t407;
-        let t409: S = t322 + t350;
-        let t410: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t409;
-        let t411: S = t294 + t410;
-        let t412: S = t378 + t411;
-        let t413: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t412;
-        let t414: S = t282 + t413;
-        let t415: S = t334 + t362;
-        let t416: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t415;
-        let t417: S = t306 + t416;
-        let t418: S = t390 + t417;
-        let t419: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t418;
-        let t420: S = t288 + t419;
-        let t421: S = t340 + t368;
-        let t422: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t421;
-        let t423: S = t312 + t422;
-        let t424: S = t396 + t423;
-        let t425: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t424;
-        let t426: S = t294 + t425;
-        let t427: S = ::mpc_runtime::Scalar::cos(t414);
-        let t428: S = t420 * t427;
-        let t429: S = t11 + t428;
-        let t430: S = ::mpc_runtime::Scalar::sin(t414);
-        let t431: S = t420 * t430;
-        let t432: S = t12 + t431;
-        let t433: S = ::mpc_runtime::Scalar::abs(t420);
-        let t434: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t433;
-        let t435: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t434;
-        let t436: S = t420 * t435;
-        let t437: S = t15 - t436;
-        let t438: S = t437 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t439: S = ::mpc_runtime::Scalar::abs(t426);
-        let t440: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t439;
-        let t441: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t440;
-        let t442: S = t426 * t441;
-        let t443: S = t20 - t442;
-        let t444: S = t443 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t449: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t426;
-        let t450: S = t414 + t449;
-        let t451: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t438;
-        let t452: S = t420 + t451;
-        let t453: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t444;
-        let t454: S = t426 + t453;
-        let t455: S = ::mpc_runtime::Scalar::cos(t450);
-        let t456: S = t452 * t455;
-        let t457: S = t11 + t456;
-        let t458: S = ::mpc_runtime::Scalar::sin(t450);
-        let t459: S = t452 * t458;
-        let t460: S = t12 + t459;
-        let t461: S = ::mpc_runtime::Scalar::abs(t452);
-        let t462: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t461;
-        let t463: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t462;
-        let t464: S = t452 * t463;
-        let t465: S = t15 - t464;
-        let t466: S = t465 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t467: S = ::mpc_runtime::Scalar::abs(t454);
-        let t468: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t467;
-        let t469: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t468;
-        let t470: S = t454 * t469;
-        let t471: S = t20 - t470;
-        let t472: S = t471 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t477: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t454;
-        let t478: S = t414 + t477;
-        let t479: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t466;
-        let t480: S = t420 + t479;
-        let t481: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t472;
-        let t482: S = t426 + t481;
-        let t483: S = ::mpc_runtime::Scalar::cos(t478);
-        let t484: S = t480 * t483;
-        let t485: S = t11 + t484;
-        let t486: S = ::mpc_runtime::Scalar::sin(t478);
-        let t487: S = t480 * t486;
-        let t488: S = t12 + t487;
-        let t489: S = ::mpc_runtime::Scalar::abs(t480);
-        let t490: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t489;
-        let t491: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t490;
-        let t492: S = t480 * t491;
-        let t493: S = t15 - t492;
-        let t494: S = t493 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t495: S = ::mpc_runtime::Scalar::abs(t482);
-        let t496: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t495;
-        let t497: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t496;
-        let t498: S = t482 * t497;
-        let t499: S = t20 - t498;
-        let t500: S = t499 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t505: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t482;
-        let t506: S = t414 + t505;
-        let t507: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t494;
-        let t508: S = t420 + t507;
-        let t509: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t500;
-        let t510: S = t426 + t509;
-        let t511: S = ::mpc_runtime::Scalar::cos(t506);
-        let t512: S = t508 * t511;
-        let t513: S = t11 + t512;
-        let t514: S = ::mpc_runtime::Scalar::sin(t506);
-        let t515: S = t508 * t514;
-        let t516: S = t12 + t515;
-        let t517: S = ::mpc_runtime::Scalar::abs(t508);
-        let t518: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t517;
-        let t519: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t518;
-        let t520: S = t508 * t519;
-        let t521: S = t15 - t520;
-        let t522: S = t521 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t523: S = ::mpc_runtime::Scalar::abs(t510);
-        let t524: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t523;
-        let t525: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t524;
-        let t526: S = t510 * t525;
-        let t527: S = t20 - t526;
-        let t528: S = t527 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t529: S = t457 + t485;
-        let t530: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t529;
-        let t531: S = t429 + t530;
-        let t532: S = t513 + t531;
-        let t533: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t532;
-        let t534: S = t402 + t533;
-        let t535: S = t460 + t488;
-        let t536: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t535;
-        let t537: S = t432 + t536;
-        let t538: S = t516 + t537;
-        let t539: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t538;
-        let t540: S = t408 + t539;
-        let t541: S = t454 + t482;
-        let t542: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t541;
-        let t543: S = t426 + t542;
-        let t544: S = t510 + t543;
-        let t545: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t544;
-        let t546: S = t414 + t545;
-        let t547: S = t466 + t494;
-        let t548: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t547;
-        let t549: S = t438 + t548;
-        let t550: S = t522 + t549;
-        let t551: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t550;
-        let t552: S = t420 + t551;
-        let t553: S = t472 + t500;
-        let t554: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t553;
-        let t555: S = t444 + t554;
-        let t556: S = t528 + t555;
-        let t557: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t556;
-        let t558: S = t426 + t557;
-        let t559: S = ::mpc_runtime::Scalar::cos(t546);
-        let t560: S = t552 * t559;
-        let t561: S = t11 + t560;
-        let t562: S = ::mpc_runtime::Scalar::sin(t546);
-        let t563: S = t552 * t562;
-        let t564: S = t12 + t563;
-        let t565: S = ::mpc_runtime::Scalar::abs(t552);
-        let t566: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t565;
-        let t567: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t566;
-        let t568: S = t552 * t567;
-        let t569: S = t15 - t568;
-        let t570: S = t569 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t571: S = ::mpc_runtime::Scalar::abs(t558);
-        let t572: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t571;
-        let t573: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t572;
-        let t574: S = t558 * t573;
-        let t575: S = t20 - t574;
-        let t576: S = t575 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t581: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t558;
-        let t582: S = t546 + t581;
-        let t583: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t570;
-        let t584: S = t552 + t583;
-        let t585: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t576;
-        let t586: S = t558 + t585;
-        let t587: S = ::mpc_runtime::Scalar::cos(t582);
-        let t588: S = t584 * t587;
-        let t589: S = t11 + t588;
-        let t590: S = ::mpc_runtime::Scalar::sin(t582);
-        let t591: S = t584 * t590;
-        let t592: S = t12 + t591;
-        let t593: S = ::mpc_runtime::Scalar::abs(t584);
-        let t594: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t593;
-        let t595: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t594;
-        let t596: S = t584 * t595;
-        let t597: S = t15 - t596;
-        let t598: S = t597 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t599: S = ::mpc_runtime::Scalar::abs(t586);
-        let t600: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t599;
-        let t601: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t600;
-        let t602: S = t586 * t601;
-        let t603: S = t20 - t602;
-        let t604: S = t603 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t609: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t586;
-        let t610: S = t546 + t609;
-        let t611: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t598;
-        let t612: S = t552 + t611;
-        let t613: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t604;
-        let t614: S = t558 + t613;
-        let t615: S = ::mpc_runtime::Scalar::cos(t610);
-        let t616: S = t612 * t615;
-        let t617: S = t11 + t616;
-        let t618: S = ::mpc_runtime::Scalar::sin(t610);
-        let t619: S = t612 * t618;
-        let t620: S = t12 + t619;
-        let t621: S = ::mpc_runtime::Scalar::abs(t612);
-        let t622: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t621;
-        let t623: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t622;
-        let t624: S = t612 * t623;
-        let t625: S = t15 - t624;
-        let t626: S = t625 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t627: S = ::mpc_runtime::Scalar::abs(t614);
-        let t628: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t627;
-        let t629: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t628;
-        let t630: S = t614 * t629;
-        let t631: S = t20 - t630;
-        let t632: S = t631 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t637: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t614;
-        let t638: S = t546 + t637;
-        let t639: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t626;
-        let t640: S = t552 + t639;
-        let t641: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t632;
-        let t642: S = t558 + t641;
-        let t643: S = ::mpc_runtime::Scalar::cos(t638);
-        let t644: S = t640 * t643;
-        let t645: S = t11 + t644;
-        let t646: S = ::mpc_runtime::Scalar::sin(t638);
-        let t647: S = t640 * t646;
-        let t648: S = t12 + t647;
-        let t649: S = ::mpc_runtime::Scalar::abs(t640);
-        let t650: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t649;
-        let t651: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t650;
-        let t652: S = t640 * t651;
-        let t653: S = t15 - t652;
-        let t654: S = t653 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t655: S = ::mpc_runtime::Scalar::abs(t642);
-        let t656: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t655;
-        let t657: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t656;
-        let t658: S = t642 * t657;
-        let t659: S = t20 - t658;
-        let t660: S = t659 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t661: S = t589 + t617;
-        let t662: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t661;
-        let t663: S = t561 + t662;
-        let t664: S = t645 + t663;
-        let t665: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t664;
-        let t666: S = t534 + t665;
-        let t667: S = t592 + t620;
-        let t668: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t667;
-        let t669: S = t564 + t668;
-        let t670: S = t648 + t669;
-        let t671: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t670;
-        let t672: S = t540 + t671;
-        let t673: S = t586 + t614;
-        let t674: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t673;
-        let t675: S = t558 + t674;
-        let t676: S = t642 + t675;
-        let t677: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t676;
-        let t678: S = t546 + t677;
-        let t679: S = t598 + t626;
-        let t680: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t679;
-        let t681: S = t570 + t680;
-        let t682: S = t654 + t681;
-        let t683: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t682;
-        let t684: S = t552 + t683;
-        let t685: S = t604 + t632;
-        let t686: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t685;
-        let t687: S = t576 + t686;
-        let t688: S = t660 + t687;
-        let t689: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t688;
-        let t690: S = t558 + t689;
+        let t2: S = x[2];
+        let t3: S = x[3];
+        let t4: S = x[4];
+        let t5: S = u[0];
+        let t6: S = u[1];
+        let t7: S = u[2];
+        let t8: S = u[3];
+        let t11: S = p[2];
+        let t12: S = p[3];
+        let t15: S = t8 + (t7 + (t5 + t6));
+        let t20: S = S::constant(0.1) * (t7 + t8 - t5 - t6);
+        let t35: S = (t15
+            - t3
+                * (S::constant(4.818)
+                    + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t3)))
+            / S::constant(0.4212);
+        let t44: S = (t20
+            - t4
+                * (S::constant(0.1225)
+                    + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t4)))
+            / S::constant(0.0021);
+        let t51: S = t2 + t4 * S::constant(0.005);
+        let t53: S = t3 + t35 * S::constant(0.005);
+        let t55: S = t4 + t44 * S::constant(0.005);
+        let t67: S = (t15
+            - t53
+                * (S::constant(4.818)
+                    + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t53)))
+            / S::constant(0.4212);
+        let t73: S = (t20
+            - t55
+                * (S::constant(0.1225)
+                    + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t55)))
+            / S::constant(0.0021);
+        let t79: S = t2 + S::constant(0.005) * t55;
+        let t81: S = t3 + S::constant(0.005) * t67;
+        let t83: S = t4 + S::constant(0.005) * t73;
+        let t95: S = (t15
+            - t81
+                * (S::constant(4.818)
+                    + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t81)))
+            / S::constant(0.4212);
+        let t101: S = (t20
+            - t83
+                * (S::constant(0.1225)
+                    + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t83)))
+            / S::constant(0.0021);
+        let t108: S = t2 + t83 * S::constant(0.01);
+        let t110: S = t3 + t95 * S::constant(0.01);
+        let t112: S = t4 + t101 * S::constant(0.01);
+        let t150: S = t2
+            + S::constant(0.0016666666666666668)
+                * (t112 + (t4 + S::constant(2.0) * (t55 + t83)));
+        let t156: S = t3
+            + S::constant(0.0016666666666666668)
+                * ((t15
+                    - t110
+                        * (S::constant(4.818)
+                            + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t110)))
+                    / S::constant(0.4212) + (t35 + S::constant(2.0) * (t67 + t95)));
+        let t162: S = t4
+            + S::constant(0.0016666666666666668)
+                * ((t20
+                    - t112
+                        * (S::constant(0.1225)
+                            + S::constant(0.00032702)
+                                * ::mpc_runtime::Scalar::abs(t112))) / S::constant(0.0021)
+                    + (t44 + S::constant(2.0) * (t73 + t101)));
+        let t174: S = (t15
+            - t156
+                * (S::constant(4.818)
+                    + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t156)))
+            / S::constant(0.4212);
+        let t180: S = (t20
+            - t162
+                * (S::constant(0.1225)
+                    + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t162)))
+            / S::constant(0.0021);
+        let t186: S = t150 + S::constant(0.005) * t162;
+        let t188: S = t156 + S::constant(0.005) * t174;
+        let t190: S = t162 + S::constant(0.005) * t180;
+        let t202: S = (t15
+            - t188
+                * (S::constant(4.818)
+                    + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t188)))
+            / S::constant(0.4212);
+        let t208: S = (t20
+            - t190
+                * (S::constant(0.1225)
+                    + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t190)))
+            / S::constant(0.0021);
+        let t214: S = t150 + S::constant(0.005) * t190;
+        let t216: S = t156 + S::constant(0.005) * t202;
+        let t218: S = t162 + S::constant(0.005) * t208;
+        let t230: S = (t15
+            - t216
+                * (S::constant(4.818)
+                    + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t216)))
+            / S::constant(0.4212);
+        let t236: S = (t20
+            - t218
+                * (S::constant(0.1225)
+                    + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t218)))
+            / S::constant(0.0021);
+        let t242: S = t150 + S::constant(0.01) * t218;
+        let t244: S = t156 + S::constant(0.01) * t230;
+        let t246: S = t162 + S::constant(0.01) * t236;
+        let t282: S = t150
+            + S::constant(0.0016666666666666668)
+                * (t246 + (t162 + S::constant(2.0) * (t190 + t218)));
+        let t288: S = t156
+            + S::constant(0.0016666666666666668)
+                * ((t15
+                    - t244
+                        * (S::constant(4.818)
+                            + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t244)))
+                    / S::constant(0.4212) + (t174 + S::constant(2.0) * (t202 + t230)));
+        let t294: S = t162
+            + S::constant(0.0016666666666666668)
+                * ((t20
+                    - t246
+                        * (S::constant(0.1225)
+                            + S::constant(0.00032702)
+                                * ::mpc_runtime::Scalar::abs(t246))) / S::constant(0.0021)
+                    + (t180 + S::constant(2.0) * (t208 + t236)));
+        let t306: S = (t15
+            - t288
+                * (S::constant(4.818)
+                    + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t288)))
+            / S::constant(0.4212);
+        let t312: S = (t20
+            - t294
+                * (S::constant(0.1225)
+                    + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t294)))
+            / S::constant(0.0021);
+        let t318: S = t282 + S::constant(0.005) * t294;
+        let t320: S = t288 + S::constant(0.005) * t306;
+        let t322: S = t294 + S::constant(0.005) * t312;
+        let t334: S = (t15
+            - t320
+                * (S::constant(4.818)
+                    + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t320)))
+            / S::constant(0.4212);
+        let t340: S = (t20
+            - t322
+                * (S::constant(0.1225)
+                    + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t322)))
+            / S::constant(0.0021);
+        let t346: S = t282 + S::constant(0.005) * t322;
+        let t348: S = t288 + S::constant(0.005) * t334;
+        let t350: S = t294 + S::constant(0.005) * t340;
+        let t362: S = (t15
+            - t348
+                * (S::constant(4.818)
+                    + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t348)))
+            / S::constant(0.4212);
+        let t368: S = (t20
+            - t350
+                * (S::constant(0.1225)
+                    + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t350)))
+            / S::constant(0.0021);
+        let t374: S = t282 + S::constant(0.01) * t350;
+        let t376: S = t288 + S::constant(0.01) * t362;
+        let t378: S = t294 + S::constant(0.01) * t368;
+        let t414: S = t282
+            + S::constant(0.0016666666666666668)
+                * (t378 + (t294 + S::constant(2.0) * (t322 + t350)));
+        let t420: S = t288
+            + S::constant(0.0016666666666666668)
+                * ((t15
+                    - t376
+                        * (S::constant(4.818)
+                            + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t376)))
+                    / S::constant(0.4212) + (t306 + S::constant(2.0) * (t334 + t362)));
+        let t426: S = t294
+            + S::constant(0.0016666666666666668)
+                * ((t20
+                    - t378
+                        * (S::constant(0.1225)
+                            + S::constant(0.00032702)
+                                * ::mpc_runtime::Scalar::abs(t378))) / S::constant(0.0021)
+                    + (t312 + S::constant(2.0) * (t340 + t368)));
+        let t438: S = (t15
+            - t420
+                * (S::constant(4.818)
+                    + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t420)))
+            / S::constant(0.4212);
+        let t444: S = (t20
+            - t426
+                * (S::constant(0.1225)
+                    + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t426)))
+            / S::constant(0.0021);
+        let t450: S = t414 + S::constant(0.005) * t426;
+        let t452: S = t420 + S::constant(0.005) * t438;
+        let t454: S = t426 + S::constant(0.005) * t444;
+        let t466: S = (t15
+            - t452
+                * (S::constant(4.818)
+                    + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t452)))
+            / S::constant(0.4212);
+        let t472: S = (t20
+            - t454
+                * (S::constant(0.1225)
+                    + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t454)))
+            / S::constant(0.0021);
+        let t478: S = t414 + S::constant(0.005) * t454;
+        let t480: S = t420 + S::constant(0.005) * t466;
+        let t482: S = t426 + S::constant(0.005) * t472;
+        let t494: S = (t15
+            - t480
+                * (S::constant(4.818)
+                    + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t480)))
+            / S::constant(0.4212);
+        let t500: S = (t20
+            - t482
+                * (S::constant(0.1225)
+                    + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t482)))
+            / S::constant(0.0021);
+        let t506: S = t414 + S::constant(0.01) * t482;
+        let t508: S = t420 + S::constant(0.01) * t494;
+        let t510: S = t426 + S::constant(0.01) * t500;
+        let t546: S = t414
+            + S::constant(0.0016666666666666668)
+                * (t510 + (t426 + S::constant(2.0) * (t454 + t482)));
+        let t552: S = t420
+            + S::constant(0.0016666666666666668)
+                * ((t15
+                    - t508
+                        * (S::constant(4.818)
+                            + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t508)))
+                    / S::constant(0.4212) + (t438 + S::constant(2.0) * (t466 + t494)));
+        let t558: S = t426
+            + S::constant(0.0016666666666666668)
+                * ((t20
+                    - t510
+                        * (S::constant(0.1225)
+                            + S::constant(0.00032702)
+                                * ::mpc_runtime::Scalar::abs(t510))) / S::constant(0.0021)
+                    + (t444 + S::constant(2.0) * (t472 + t500)));
+        let t570: S = (t15
+            - t552
+                * (S::constant(4.818)
+                    + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t552)))
+            / S::constant(0.4212);
+        let t576: S = (t20
+            - t558
+                * (S::constant(0.1225)
+                    + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t558)))
+            / S::constant(0.0021);
+        let t582: S = t546 + S::constant(0.005) * t558;
+        let t584: S = t552 + S::constant(0.005) * t570;
+        let t586: S = t558 + S::constant(0.005) * t576;
+        let t598: S = (t15
+            - t584
+                * (S::constant(4.818)
+                    + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t584)))
+            / S::constant(0.4212);
+        let t604: S = (t20
+            - t586
+                * (S::constant(0.1225)
+                    + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t586)))
+            / S::constant(0.0021);
+        let t610: S = t546 + S::constant(0.005) * t586;
+        let t612: S = t552 + S::constant(0.005) * t598;
+        let t614: S = t558 + S::constant(0.005) * t604;
+        let t626: S = (t15
+            - t612
+                * (S::constant(4.818)
+                    + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t612)))
+            / S::constant(0.4212);
+        let t632: S = (t20
+            - t614
+                * (S::constant(0.1225)
+                    + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t614)))
+            / S::constant(0.0021);
+        let t638: S = t546 + S::constant(0.01) * t614;
+        let t640: S = t552 + S::constant(0.01) * t626;
+        let t642: S = t558 + S::constant(0.01) * t632;
+        let t666: S = x[0]
+            + (t11 + t110 * ::mpc_runtime::Scalar::cos(t108)
+                + (t11 + t3 * ::mpc_runtime::Scalar::cos(t2)
+                    + (t11 + t53 * ::mpc_runtime::Scalar::cos(t51)
+                        + (t11 + t81 * ::mpc_runtime::Scalar::cos(t79)))
+                        * S::constant(2.0))) * S::constant(0.0016666666666666668)
+            + S::constant(0.0016666666666666668)
+                * (t11 + t244 * ::mpc_runtime::Scalar::cos(t242)
+                    + (t11 + t156 * ::mpc_runtime::Scalar::cos(t150)
+                        + S::constant(2.0)
+                            * (t11 + t188 * ::mpc_runtime::Scalar::cos(t186)
+                                + (t11 + t216 * ::mpc_runtime::Scalar::cos(t214)))))
+            + S::constant(0.0016666666666666668)
+                * (t11 + t376 * ::mpc_runtime::Scalar::cos(t374)
+                    + (t11 + t288 * ::mpc_runtime::Scalar::cos(t282)
+                        + S::constant(2.0)
+                            * (t11 + t320 * ::mpc_runtime::Scalar::cos(t318)
+                                + (t11 + t348 * ::mpc_runtime::Scalar::cos(t346)))))
+            + S::constant(0.0016666666666666668)
+                * (t11 + t508 * ::mpc_runtime::Scalar::cos(t506)
+                    + (t11 + t420 * ::mpc_runtime::Scalar::cos(t414)
+                        + S::constant(2.0)
+                            * (t11 + t452 * ::mpc_runtime::Scalar::cos(t450)
+                                + (t11 + t480 * ::mpc_runtime::Scalar::cos(t478)))))
+            + S::constant(0.0016666666666666668)
+                * (t11 + t640 * ::mpc_runtime::Scalar::cos(t638)
+                    + (t11 + t552 * ::mpc_runtime::Scalar::cos(t546)
+                        + S::constant(2.0)
+                            * (t11 + t584 * ::mpc_runtime::Scalar::cos(t582)
+                                + (t11 + t612 * ::mpc_runtime::Scalar::cos(t610)))));
+        let t672: S = x[1]
+            + S::constant(0.0016666666666666668)
+                * (t12 + t110 * ::mpc_runtime::Scalar::sin(t108)
+                    + (t12 + t3 * ::mpc_runtime::Scalar::sin(t2)
+                        + S::constant(2.0)
+                            * (t12 + t53 * ::mpc_runtime::Scalar::sin(t51)
+                                + (t12 + t81 * ::mpc_runtime::Scalar::sin(t79)))))
+            + S::constant(0.0016666666666666668)
+                * (t12 + t244 * ::mpc_runtime::Scalar::sin(t242)
+                    + (t12 + t156 * ::mpc_runtime::Scalar::sin(t150)
+                        + S::constant(2.0)
+                            * (t12 + t188 * ::mpc_runtime::Scalar::sin(t186)
+                                + (t12 + t216 * ::mpc_runtime::Scalar::sin(t214)))))
+            + S::constant(0.0016666666666666668)
+                * (t12 + t376 * ::mpc_runtime::Scalar::sin(t374)
+                    + (t12 + t288 * ::mpc_runtime::Scalar::sin(t282)
+                        + S::constant(2.0)
+                            * (t12 + t320 * ::mpc_runtime::Scalar::sin(t318)
+                                + (t12 + t348 * ::mpc_runtime::Scalar::sin(t346)))))
+            + S::constant(0.0016666666666666668)
+                * (t12 + t508 * ::mpc_runtime::Scalar::sin(t506)
+                    + (t12 + t420 * ::mpc_runtime::Scalar::sin(t414)
+                        + S::constant(2.0)
+                            * (t12 + t452 * ::mpc_runtime::Scalar::sin(t450)
+                                + (t12 + t480 * ::mpc_runtime::Scalar::sin(t478)))))
+            + S::constant(0.0016666666666666668)
+                * (t12 + t640 * ::mpc_runtime::Scalar::sin(t638)
+                    + (t12 + t552 * ::mpc_runtime::Scalar::sin(t546)
+                        + S::constant(2.0)
+                            * (t12 + t584 * ::mpc_runtime::Scalar::sin(t582)
+                                + (t12 + t612 * ::mpc_runtime::Scalar::sin(t610)))));
+        let t678: S = t546
+            + S::constant(0.0016666666666666668)
+                * (t642 + (t558 + S::constant(2.0) * (t586 + t614)));
+        let t684: S = t552
+            + S::constant(0.0016666666666666668)
+                * ((t15
+                    - t640
+                        * (S::constant(4.818)
+                            + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t640)))
+                    / S::constant(0.4212) + (t570 + S::constant(2.0) * (t598 + t626)));
+        let t690: S = t558
+            + S::constant(0.0016666666666666668)
+                * ((t20
+                    - t642
+                        * (S::constant(0.1225)
+                            + S::constant(0.00032702)
+                                * ::mpc_runtime::Scalar::abs(t642))) / S::constant(0.0021)
+                    + (t576 + S::constant(2.0) * (t604 + t632)));
         [t666, t672, t678, t684, t690]
     }
     /// The declared outputs.
@@ -909,3242 +608,1850 @@ impl AsrTrackerRti {
         u: &[S; 4usize],
         p: &[S; 4usize],
     ) -> ([S; 5usize], [S; 29usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t3: S = x[3usize];
-        let t4: S = x[4usize];
-        let t5: S = u[0usize];
-        let t6: S = u[1usize];
-        let t7: S = u[2usize];
-        let t8: S = u[3usize];
-        let t11: S = p[2usize];
-        let t12: S = p[3usize];
-        let t13: S = t5 + t6;
-        let t14: S = t7 + t13;
-        let t15: S = t8 + t14;
-        let t17: S = t7 + t8;
-        let t18: S = t17 - t5;
-        let t19: S = t18 - t6;
-        let t20: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t19;
+        let t2: S = x[2];
+        let t3: S = x[3];
+        let t4: S = x[4];
+        let t5: S = u[0];
+        let t6: S = u[1];
+        let t7: S = u[2];
+        let t8: S = u[3];
+        let t11: S = p[2];
+        let t12: S = p[3];
+        let t15: S = t8 + (t7 + (t5 + t6));
+        let t20: S = S::constant(0.1) * (t7 + t8 - t5 - t6);
         let t21: S = ::mpc_runtime::Scalar::cos(t2);
         let t22: S = t3 * t21;
-        let t23: S = t11 + t22;
         let t24: S = ::mpc_runtime::Scalar::sin(t2);
-        let t25: S = t3 * t24;
-        let t26: S = t12 + t25;
-        let t29: S = ::mpc_runtime::Scalar::abs(t3);
-        let t30: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t29;
-        let t31: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t30;
-        let t32: S = t3 * t31;
-        let t33: S = t15 - t32;
-        let t35: S = t33 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t38: S = ::mpc_runtime::Scalar::abs(t4);
-        let t39: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t38;
-        let t40: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t39;
-        let t41: S = t4 * t40;
-        let t42: S = t20 - t41;
-        let t44: S = t42 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t50: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.005);
-        let t51: S = t2 + t50;
-        let t52: S = t35 * <S as ::mpc_runtime::Scalar>::constant(0.005);
-        let t53: S = t3 + t52;
-        let t54: S = t44 * <S as ::mpc_runtime::Scalar>::constant(0.005);
-        let t55: S = t4 + t54;
+        let t31: S = S::constant(4.818)
+            + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t3);
+        let t35: S = (t15 - t3 * t31) / S::constant(0.4212);
+        let t40: S = S::constant(0.1225)
+            + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t4);
+        let t44: S = (t20 - t4 * t40) / S::constant(0.0021);
+        let t51: S = t2 + t4 * S::constant(0.005);
+        let t53: S = t3 + t35 * S::constant(0.005);
+        let t55: S = t4 + t44 * S::constant(0.005);
         let t56: S = ::mpc_runtime::Scalar::cos(t51);
         let t57: S = t53 * t56;
-        let t58: S = t11 + t57;
         let t59: S = ::mpc_runtime::Scalar::sin(t51);
-        let t60: S = t53 * t59;
-        let t61: S = t12 + t60;
-        let t62: S = ::mpc_runtime::Scalar::abs(t53);
-        let t63: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t62;
-        let t64: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t63;
-        let t65: S = t53 * t64;
-        let t66: S = t15 - t65;
-        let t67: S = t66 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t68: S = ::mpc_runtime::Scalar::abs(t55);
-        let t69: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t68;
-        let t70: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t69;
-        let t71: S = t55 * t70;
-        let t72: S = t20 - t71;
-        let t73: S = t72 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t78: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t55;
-        let t79: S = t2 + t78;
-        let t80: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t67;
-        let t81: S = t3 + t80;
-        let t82: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t73;
-        let t83: S = t4 + t82;
+        let t64: S = S::constant(4.818)
+            + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t53);
+        let t67: S = (t15 - t53 * t64) / S::constant(0.4212);
+        let t70: S = S::constant(0.1225)
+            + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t55);
+        let t73: S = (t20 - t55 * t70) / S::constant(0.0021);
+        let t79: S = t2 + S::constant(0.005) * t55;
+        let t81: S = t3 + S::constant(0.005) * t67;
+        let t83: S = t4 + S::constant(0.005) * t73;
         let t84: S = ::mpc_runtime::Scalar::cos(t79);
         let t85: S = t81 * t84;
-        let t86: S = t11 + t85;
         let t87: S = ::mpc_runtime::Scalar::sin(t79);
-        let t88: S = t81 * t87;
-        let t89: S = t12 + t88;
-        let t90: S = ::mpc_runtime::Scalar::abs(t81);
-        let t91: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t90;
-        let t92: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t91;
-        let t93: S = t81 * t92;
-        let t94: S = t15 - t93;
-        let t95: S = t94 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t96: S = ::mpc_runtime::Scalar::abs(t83);
-        let t97: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t96;
-        let t98: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t97;
-        let t99: S = t83 * t98;
-        let t100: S = t20 - t99;
-        let t101: S = t100 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t107: S = t83 * <S as ::mpc_runtime::Scalar>::constant(0.01);
-        let t108: S = t2 + t107;
-        let t109: S = t95 * <S as ::mpc_runtime::Scalar>::constant(0.01);
-        let t110: S = t3 + t109;
-        let t111: S = t101 * <S as ::mpc_runtime::Scalar>::constant(0.01);
-        let t112: S = t4 + t111;
+        let t92: S = S::constant(4.818)
+            + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t81);
+        let t95: S = (t15 - t81 * t92) / S::constant(0.4212);
+        let t98: S = S::constant(0.1225)
+            + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t83);
+        let t101: S = (t20 - t83 * t98) / S::constant(0.0021);
+        let t108: S = t2 + t83 * S::constant(0.01);
+        let t110: S = t3 + t95 * S::constant(0.01);
+        let t112: S = t4 + t101 * S::constant(0.01);
         let t113: S = ::mpc_runtime::Scalar::cos(t108);
         let t114: S = t110 * t113;
-        let t115: S = t11 + t114;
         let t116: S = ::mpc_runtime::Scalar::sin(t108);
-        let t117: S = t110 * t116;
-        let t118: S = t12 + t117;
-        let t119: S = ::mpc_runtime::Scalar::abs(t110);
-        let t120: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t119;
-        let t121: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t120;
-        let t122: S = t110 * t121;
-        let t123: S = t15 - t122;
-        let t124: S = t123 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t125: S = ::mpc_runtime::Scalar::abs(t112);
-        let t126: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t125;
-        let t127: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t126;
-        let t128: S = t112 * t127;
-        let t129: S = t20 - t128;
-        let t130: S = t129 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t131: S = t58 + t86;
-        let t133: S = t131 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t134: S = t23 + t133;
-        let t135: S = t115 + t134;
-        let t137: S = t135
-            * <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668);
-        let t138: S = t0 + t137;
-        let t139: S = t61 + t89;
-        let t140: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t139;
-        let t141: S = t26 + t140;
-        let t142: S = t118 + t141;
-        let t143: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t142;
-        let t144: S = t1 + t143;
-        let t145: S = t55 + t83;
-        let t146: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t145;
-        let t147: S = t4 + t146;
-        let t148: S = t112 + t147;
-        let t149: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t148;
-        let t150: S = t2 + t149;
-        let t151: S = t67 + t95;
-        let t152: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t151;
-        let t153: S = t35 + t152;
-        let t154: S = t124 + t153;
-        let t155: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t154;
-        let t156: S = t3 + t155;
-        let t157: S = t73 + t101;
-        let t158: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t157;
-        let t159: S = t44 + t158;
-        let t160: S = t130 + t159;
-        let t161: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t160;
-        let t162: S = t4 + t161;
+        let t121: S = S::constant(4.818)
+            + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t110);
+        let t127: S = S::constant(0.1225)
+            + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t112);
+        let t150: S = t2
+            + S::constant(0.0016666666666666668)
+                * (t112 + (t4 + S::constant(2.0) * (t55 + t83)));
+        let t156: S = t3
+            + S::constant(0.0016666666666666668)
+                * ((t15 - t110 * t121) / S::constant(0.4212)
+                    + (t35 + S::constant(2.0) * (t67 + t95)));
+        let t162: S = t4
+            + S::constant(0.0016666666666666668)
+                * ((t20 - t112 * t127) / S::constant(0.0021)
+                    + (t44 + S::constant(2.0) * (t73 + t101)));
         let t163: S = ::mpc_runtime::Scalar::cos(t150);
         let t164: S = t156 * t163;
-        let t165: S = t11 + t164;
         let t166: S = ::mpc_runtime::Scalar::sin(t150);
-        let t167: S = t156 * t166;
-        let t168: S = t12 + t167;
-        let t169: S = ::mpc_runtime::Scalar::abs(t156);
-        let t170: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t169;
-        let t171: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t170;
-        let t172: S = t156 * t171;
-        let t173: S = t15 - t172;
-        let t174: S = t173 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t175: S = ::mpc_runtime::Scalar::abs(t162);
-        let t176: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t175;
-        let t177: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t176;
-        let t178: S = t162 * t177;
-        let t179: S = t20 - t178;
-        let t180: S = t179 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t185: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t162;
-        let t186: S = t150 + t185;
-        let t187: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t174;
-        let t188: S = t156 + t187;
-        let t189: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t180;
-        let t190: S = t162 + t189;
+        let t171: S = S::constant(4.818)
+            + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t156);
+        let t174: S = (t15 - t156 * t171) / S::constant(0.4212);
+        let t177: S = S::constant(0.1225)
+            + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t162);
+        let t180: S = (t20 - t162 * t177) / S::constant(0.0021);
+        let t186: S = t150 + S::constant(0.005) * t162;
+        let t188: S = t156 + S::constant(0.005) * t174;
+        let t190: S = t162 + S::constant(0.005) * t180;
         let t191: S = ::mpc_runtime::Scalar::cos(t186);
         let t192: S = t188 * t191;
-        let t193: S = t11 + t192;
         let t194: S = ::mpc_runtime::Scalar::sin(t186);
-        let t195: S = t188 * t194;
-        let t196: S = t12 + t195;
-        let t197: S = ::mpc_runtime::Scalar::abs(t188);
-        let t198: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t197;
-        let t199: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t198;
-        let t200: S = t188 * t199;
-        let t201: S = t15 - t200;
-        let t202: S = t201 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t203: S = ::mpc_runtime::Scalar::abs(t190);
-        let t204: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t203;
-        let t205: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t204;
-        let t206: S = t190 * t205;
-        let t207: S = t20 - t206;
-        let t208: S = t207 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t213: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t190;
-        let t214: S = t150 + t213;
-        let t215: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t202;
-        let t216: S = t156 + t215;
-        let t217: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t208;
-        let t218: S = t162 + t217;
+        let t199: S = S::constant(4.818)
+            + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t188);
+        let t202: S = (t15 - t188 * t199) / S::constant(0.4212);
+        let t205: S = S::constant(0.1225)
+            + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t190);
+        let t208: S = (t20 - t190 * t205) / S::constant(0.0021);
+        let t214: S = t150 + S::constant(0.005) * t190;
+        let t216: S = t156 + S::constant(0.005) * t202;
+        let t218: S = t162 + S::constant(0.005) * t208;
         let t219: S = ::mpc_runtime::Scalar::cos(t214);
         let t220: S = t216 * t219;
-        let t221: S = t11 + t220;
         let t222: S = ::mpc_runtime::Scalar::sin(t214);
-        let t223: S = t216 * t222;
-        let t224: S = t12 + t223;
-        let t225: S = ::mpc_runtime::Scalar::abs(t216);
-        let t226: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t225;
-        let t227: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t226;
-        let t228: S = t216 * t227;
-        let t229: S = t15 - t228;
-        let t230: S = t229 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t231: S = ::mpc_runtime::Scalar::abs(t218);
-        let t232: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t231;
-        let t233: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t232;
-        let t234: S = t218 * t233;
-        let t235: S = t20 - t234;
-        let t236: S = t235 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t241: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t218;
-        let t242: S = t150 + t241;
-        let t243: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t230;
-        let t244: S = t156 + t243;
-        let t245: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t236;
-        let t246: S = t162 + t245;
+        let t227: S = S::constant(4.818)
+            + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t216);
+        let t230: S = (t15 - t216 * t227) / S::constant(0.4212);
+        let t233: S = S::constant(0.1225)
+            + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t218);
+        let t236: S = (t20 - t218 * t233) / S::constant(0.0021);
+        let t242: S = t150 + S::constant(0.01) * t218;
+        let t244: S = t156 + S::constant(0.01) * t230;
+        let t246: S = t162 + S::constant(0.01) * t236;
         let t247: S = ::mpc_runtime::Scalar::cos(t242);
         let t248: S = t244 * t247;
-        let t249: S = t11 + t248;
         let t250: S = ::mpc_runtime::Scalar::sin(t242);
-        let t251: S = t244 * t250;
-        let t252: S = t12 + t251;
-        let t253: S = ::mpc_runtime::Scalar::abs(t244);
-        let t254: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t253;
-        let t255: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t254;
-        let t256: S = t244 * t255;
-        let t257: S = t15 - t256;
-        let t258: S = t257 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t259: S = ::mpc_runtime::Scalar::abs(t246);
-        let t260: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t259;
-        let t261: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t260;
-        let t262: S = t246 * t261;
-        let t263: S = t20 - t262;
-        let t264: S = t263 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t265: S = t193 + t221;
-        let t266: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t265;
-        let t267: S = t165 + t266;
-        let t268: S = t249 + t267;
-        let t269: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t268;
-        let t270: S = t138 + t269;
-        let t271: S = t196 + t224;
-        let t272: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t271;
-        let t273: S = t168 + t272;
-        let t274: S = t252 + t273;
-        let t275: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t274;
-        let t276: S = t144 + t275;
-        let t277: S = t190 + t218;
-        let t278: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t277;
-        let t279: S = t162 + t278;
-        let t280: S = t246 + t279;
-        let t281: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t280;
-        let t282: S = t150 + t281;
-        let t283: S = t202 + t230;
-        let t284: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t283;
-        let t285: S = t174 + t284;
-        let t286: S = t258 + t285;
-        let t287: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t286;
-        let t288: S = t156 + t287;
-        let t289: S = t208 + t236;
-        let t290: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t289;
-        let t291: S = t180 + t290;
-        let t292: S = t264 + t291;
-        let t293: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t292;
-        let t294: S = t162 + t293;
+        let t255: S = S::constant(4.818)
+            + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t244);
+        let t261: S = S::constant(0.1225)
+            + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t246);
+        let t282: S = t150
+            + S::constant(0.0016666666666666668)
+                * (t246 + (t162 + S::constant(2.0) * (t190 + t218)));
+        let t288: S = t156
+            + S::constant(0.0016666666666666668)
+                * ((t15 - t244 * t255) / S::constant(0.4212)
+                    + (t174 + S::constant(2.0) * (t202 + t230)));
+        let t294: S = t162
+            + S::constant(0.0016666666666666668)
+                * ((t20 - t246 * t261) / S::constant(0.0021)
+                    + (t180 + S::constant(2.0) * (t208 + t236)));
         let t295: S = ::mpc_runtime::Scalar::cos(t282);
         let t296: S = t288 * t295;
-        let t297: S = t11 + t296;
         let t298: S = ::mpc_runtime::Scalar::sin(t282);
-        let t299: S = t288 * t298;
-        let t300: S = t12 + t299;
-        let t301: S = ::mpc_runtime::Scalar::abs(t288);
-        let t302: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t301;
-        let t303: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t302;
-        let t304: S = t288 * t303;
-        let t305: S = t15 - t304;
-        let t306: S = t305 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t307: S = ::mpc_runtime::Scalar::abs(t294);
-        let t308: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t307;
-        let t309: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t308;
-        let t310: S = t294 * t309;
-        let t311: S = t20 - t310;
-        let t312: S = t311 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t317: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t294;
-        let t318: S = t282 + t317;
-        let t319: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t306;
-        let t320: S = t288 + t319;
-        let t321: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t312;
-        let t322: S = t294 + t321;
+        let t303: S = S::constant(4.818)
+            + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t288);
+        let t306: S = (t15 - t288 * t303) / S::constant(0.4212);
+        let t309: S = S::constant(0.1225)
+            + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t294);
+        let t312: S = (t20 - t294 * t309) / S::constant(0.0021);
+        let t318: S = t282 + S::constant(0.005) * t294;
+        let t320: S = t288 + S::constant(0.005) * t306;
+        let t322: S = t294 + S::constant(0.005) * t312;
         let t323: S = ::mpc_runtime::Scalar::cos(t318);
         let t324: S = t320 * t323;
-        let t325: S = t11 + t324;
         let t326: S = ::mpc_runtime::Scalar::sin(t318);
-        let t327: S = t320 * t326;
-        let t328: S = t12 + t327;
-        let t329: S = ::mpc_runtime::Scalar::abs(t320);
-        let t330: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t329;
-        let t331: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t330;
-        let t332: S = t320 * t331;
-        let t333: S = t15 - t332;
-        let t334: S = t333 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t335: S = ::mpc_runtime::Scalar::abs(t322);
-        let t336: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t335;
-        let t337: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t336;
-        let t338: S = t322 * t337;
-        let t339: S = t20 - t338;
-        let t340: S = t339 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t345: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t322;
-        let t346: S = t282 + t345;
-        let t347: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t334;
-        let t348: S = t288 + t347;
-        let t349: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t340;
-        let t350: S = t294 + t349;
+        let t331: S = S::constant(4.818)
+            + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t320);
+        let t334: S = (t15 - t320 * t331) / S::constant(0.4212);
+        let t337: S = S::constant(0.1225)
+            + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t322);
+        let t340: S = (t20 - t322 * t337) / S::constant(0.0021);
+        let t346: S = t282 + S::constant(0.005) * t322;
+        let t348: S = t288 + S::constant(0.005) * t334;
+        let t350: S = t294 + S::constant(0.005) * t340;
         let t351: S = ::mpc_runtime::Scalar::cos(t346);
         let t352: S = t348 * t351;
-        let t353: S = t11 + t352;
         let t354: S = ::mpc_runtime::Scalar::sin(t346);
-        let t355: S = t348 * t354;
-        let t356: S = t12 + t355;
-        let t357: S = ::mpc_runtime::Scalar::abs(t348);
-        let t358: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t357;
-        let t359: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t358;
-        let t360: S = t348 * t359;
-        let t361: S = t15 - t360;
-        let t362: S = t361 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t363: S = ::mpc_runtime::Scalar::abs(t350);
-        let t364: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t363;
-        let t365: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t364;
-        let t366: S = t350 * t365;
-        let t367: S = t20 - t366;
-        let t368: S = t367 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t373: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t350;
-        let t374: S = t282 + t373;
-        let t375: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t362;
-        let t376: S = t288 + t375;
-        let t377: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t368;
-        let t378: S = t294 + t377;
+        let t359: S = S::constant(4.818)
+            + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t348);
+        let t362: S = (t15 - t348 * t359) / S::constant(0.4212);
+        let t365: S = S::constant(0.1225)
+            + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t350);
+        let t368: S = (t20 - t350 * t365) / S::constant(0.0021);
+        let t374: S = t282 + S::constant(0.01) * t350;
+        let t376: S = t288 + S::constant(0.01) * t362;
+        let t378: S = t294 + S::constant(0.01) * t368;
         let t379: S = ::mpc_runtime::Scalar::cos(t374);
         let t380: S = t376 * t379;
-        let t381: S = t11 + t380;
         let t382: S = ::mpc_runtime::Scalar::sin(t374);
-        let t383: S = t376 * t382;
-        let t384: S = t12 + t383;
-        let t385: S = ::mpc_runtime::Scalar::abs(t376);
-        let t386: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t385;
-        let t387: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t386;
-        let t388: S = t376 * t387;
-        let t389: S = t15 - t388;
-        let t390: S = t389 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t391: S = ::mpc_runtime::Scalar::abs(t378);
-        let t392: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t391;
-        let t393: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t392;
-        let t394: S = t378 * t393;
-        let t395: S = t20 - t394;
-        let t396: S = t395 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t397: S = t325 + t353;
-        let t398: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t397;
-        let t399: S = t297 + t398;
-        let t400: S = t381 + t399;
-        let t401: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t400;
-        let t402: S = t270 + t401;
-        let t403: S = t328 + t356;
-        let t404: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t403;
-        let t405: S = t300 + t404;
-        let t406: S = t384 + t405;
-        let t407: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t406;
-        let t408: S = t276 + t407;
-        let t409: S = t322 + t350;
-        let t410: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t409;
-        let t411: S = t294 + t410;
-        let t412: S = t378 + t411;
-        let t413: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t412;
-        let t414: S = t282 + t413;
-        let t415: S = t334 + t362;
-        let t416: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t415;
-        let t417: S = t306 + t416;
-        let t418: S = t390 + t417;
-        let t419: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t418;
-        let t420: S = t288 + t419;
-        let t421: S = t340 + t368;
-        let t422: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t421;
-        let t423: S = t312 + t422;
-        let t424: S = t396 + t423;
-        let t425: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t424;
-        let t426: S = t294 + t425;
+        let t387: S = S::constant(4.818)
+            + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t376);
+        let t393: S = S::constant(0.1225)
+            + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t378);
+        let t414: S = t282
+            + S::constant(0.0016666666666666668)
+                * (t378 + (t294 + S::constant(2.0) * (t322 + t350)));
+        let t420: S = t288
+            + S::constant(0.0016666666666666668)
+                * ((t15 - t376 * t387) / S::constant(0.4212)
+                    + (t306 + S::constant(2.0) * (t334 + t362)));
+        let t426: S = t294
+            + S::constant(0.0016666666666666668)
+                * ((t20 - t378 * t393) / S::constant(0.0021)
+                    + (t312 + S::constant(2.0) * (t340 + t368)));
         let t427: S = ::mpc_runtime::Scalar::cos(t414);
         let t428: S = t420 * t427;
-        let t429: S = t11 + t428;
         let t430: S = ::mpc_runtime::Scalar::sin(t414);
-        let t431: S = t420 * t430;
-        let t432: S = t12 + t431;
-        let t433: S = ::mpc_runtime::Scalar::abs(t420);
-        let t434: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t433;
-        let t435: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t434;
-        let t436: S = t420 * t435;
-        let t437: S = t15 - t436;
-        let t438: S = t437 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t439: S = ::mpc_runtime::Scalar::abs(t426);
-        let t440: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t439;
-        let t441: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t440;
-        let t442: S = t426 * t441;
-        let t443: S = t20 - t442;
-        let t444: S = t443 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t449: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t426;
-        let t450: S = t414 + t449;
-        let t451: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t438;
-        let t452: S = t420 + t451;
-        let t453: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t444;
-        let t454: S = t426 + t453;
+        let t435: S = S::constant(4.818)
+            + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t420);
+        let t438: S = (t15 - t420 * t435) / S::constant(0.4212);
+        let t441: S = S::constant(0.1225)
+            + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t426);
+        let t444: S = (t20 - t426 * t441) / S::constant(0.0021);
+        let t450: S = t414 + S::constant(0.005) * t426;
+        let t452: S = t420 + S::constant(0.005) * t438;
+        let t454: S = t426 + S::constant(0.005) * t444;
         let t455: S = ::mpc_runtime::Scalar::cos(t450);
         let t456: S = t452 * t455;
-        let t457: S = t11 + t456;
         let t458: S = ::mpc_runtime::Scalar::sin(t450);
-        let t459: S = t452 * t458;
-        let t460: S = t12 + t459;
-        let t461: S = ::mpc_runtime::Scalar::abs(t452);
-        let t462: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t461;
-        let t463: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t462;
-        let t464: S = t452 * t463;
-        let t465: S = t15 - t464;
-        let t466: S = t465 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t467: S = ::mpc_runtime::Scalar::abs(t454);
-        let t468: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t467;
-        let t469: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t468;
-        let t470: S = t454 * t469;
-        let t471: S = t20 - t470;
-        let t472: S = t471 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t477: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t454;
-        let t478: S = t414 + t477;
-        let t479: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t466;
-        let t480: S = t420 + t479;
-        let t481: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t472;
-        let t482: S = t426 + t481;
+        let t463: S = S::constant(4.818)
+            + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t452);
+        let t466: S = (t15 - t452 * t463) / S::constant(0.4212);
+        let t469: S = S::constant(0.1225)
+            + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t454);
+        let t472: S = (t20 - t454 * t469) / S::constant(0.0021);
+        let t478: S = t414 + S::constant(0.005) * t454;
+        let t480: S = t420 + S::constant(0.005) * t466;
+        let t482: S = t426 + S::constant(0.005) * t472;
         let t483: S = ::mpc_runtime::Scalar::cos(t478);
         let t484: S = t480 * t483;
-        let t485: S = t11 + t484;
         let t486: S = ::mpc_runtime::Scalar::sin(t478);
-        let t487: S = t480 * t486;
-        let t488: S = t12 + t487;
-        let t489: S = ::mpc_runtime::Scalar::abs(t480);
-        let t490: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t489;
-        let t491: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t490;
-        let t492: S = t480 * t491;
-        let t493: S = t15 - t492;
-        let t494: S = t493 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t495: S = ::mpc_runtime::Scalar::abs(t482);
-        let t496: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t495;
-        let t497: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t496;
-        let t498: S = t482 * t497;
-        let t499: S = t20 - t498;
-        let t500: S = t499 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t505: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t482;
-        let t506: S = t414 + t505;
-        let t507: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t494;
-        let t508: S = t420 + t507;
-        let t509: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t500;
-        let t510: S = t426 + t509;
+        let t491: S = S::constant(4.818)
+            + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t480);
+        let t494: S = (t15 - t480 * t491) / S::constant(0.4212);
+        let t497: S = S::constant(0.1225)
+            + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t482);
+        let t500: S = (t20 - t482 * t497) / S::constant(0.0021);
+        let t506: S = t414 + S::constant(0.01) * t482;
+        let t508: S = t420 + S::constant(0.01) * t494;
+        let t510: S = t426 + S::constant(0.01) * t500;
         let t511: S = ::mpc_runtime::Scalar::cos(t506);
         let t512: S = t508 * t511;
-        let t513: S = t11 + t512;
         let t514: S = ::mpc_runtime::Scalar::sin(t506);
-        let t515: S = t508 * t514;
-        let t516: S = t12 + t515;
-        let t517: S = ::mpc_runtime::Scalar::abs(t508);
-        let t518: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t517;
-        let t519: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t518;
-        let t520: S = t508 * t519;
-        let t521: S = t15 - t520;
-        let t522: S = t521 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t523: S = ::mpc_runtime::Scalar::abs(t510);
-        let t524: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t523;
-        let t525: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t524;
-        let t526: S = t510 * t525;
-        let t527: S = t20 - t526;
-        let t528: S = t527 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t529: S = t457 + t485;
-        let t530: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t529;
-        let t531: S = t429 + t530;
-        let t532: S = t513 + t531;
-        let t533: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t532;
-        let t534: S = t402 + t533;
-        let t535: S = t460 + t488;
-        let t536: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t535;
-        let t537: S = t432 + t536;
-        let t538: S = t516 + t537;
-        let t539: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t538;
-        let t540: S = t408 + t539;
-        let t541: S = t454 + t482;
-        let t542: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t541;
-        let t543: S = t426 + t542;
-        let t544: S = t510 + t543;
-        let t545: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t544;
-        let t546: S = t414 + t545;
-        let t547: S = t466 + t494;
-        let t548: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t547;
-        let t549: S = t438 + t548;
-        let t550: S = t522 + t549;
-        let t551: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t550;
-        let t552: S = t420 + t551;
-        let t553: S = t472 + t500;
-        let t554: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t553;
-        let t555: S = t444 + t554;
-        let t556: S = t528 + t555;
-        let t557: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t556;
-        let t558: S = t426 + t557;
+        let t519: S = S::constant(4.818)
+            + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t508);
+        let t525: S = S::constant(0.1225)
+            + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t510);
+        let t546: S = t414
+            + S::constant(0.0016666666666666668)
+                * (t510 + (t426 + S::constant(2.0) * (t454 + t482)));
+        let t552: S = t420
+            + S::constant(0.0016666666666666668)
+                * ((t15 - t508 * t519) / S::constant(0.4212)
+                    + (t438 + S::constant(2.0) * (t466 + t494)));
+        let t558: S = t426
+            + S::constant(0.0016666666666666668)
+                * ((t20 - t510 * t525) / S::constant(0.0021)
+                    + (t444 + S::constant(2.0) * (t472 + t500)));
         let t559: S = ::mpc_runtime::Scalar::cos(t546);
         let t560: S = t552 * t559;
-        let t561: S = t11 + t560;
         let t562: S = ::mpc_runtime::Scalar::sin(t546);
-        let t563: S = t552 * t562;
-        let t564: S = t12 + t563;
-        let t565: S = ::mpc_runtime::Scalar::abs(t552);
-        let t566: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t565;
-        let t567: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t566;
-        let t568: S = t552 * t567;
-        let t569: S = t15 - t568;
-        let t570: S = t569 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t571: S = ::mpc_runtime::Scalar::abs(t558);
-        let t572: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t571;
-        let t573: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t572;
-        let t574: S = t558 * t573;
-        let t575: S = t20 - t574;
-        let t576: S = t575 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t581: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t558;
-        let t582: S = t546 + t581;
-        let t583: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t570;
-        let t584: S = t552 + t583;
-        let t585: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t576;
-        let t586: S = t558 + t585;
+        let t567: S = S::constant(4.818)
+            + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t552);
+        let t570: S = (t15 - t552 * t567) / S::constant(0.4212);
+        let t573: S = S::constant(0.1225)
+            + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t558);
+        let t576: S = (t20 - t558 * t573) / S::constant(0.0021);
+        let t582: S = t546 + S::constant(0.005) * t558;
+        let t584: S = t552 + S::constant(0.005) * t570;
+        let t586: S = t558 + S::constant(0.005) * t576;
         let t587: S = ::mpc_runtime::Scalar::cos(t582);
         let t588: S = t584 * t587;
-        let t589: S = t11 + t588;
         let t590: S = ::mpc_runtime::Scalar::sin(t582);
-        let t591: S = t584 * t590;
-        let t592: S = t12 + t591;
-        let t593: S = ::mpc_runtime::Scalar::abs(t584);
-        let t594: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t593;
-        let t595: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t594;
-        let t596: S = t584 * t595;
-        let t597: S = t15 - t596;
-        let t598: S = t597 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t599: S = ::mpc_runtime::Scalar::abs(t586);
-        let t600: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t599;
-        let t601: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t600;
-        let t602: S = t586 * t601;
-        let t603: S = t20 - t602;
-        let t604: S = t603 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t609: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t586;
-        let t610: S = t546 + t609;
-        let t611: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t598;
-        let t612: S = t552 + t611;
-        let t613: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t604;
-        let t614: S = t558 + t613;
+        let t595: S = S::constant(4.818)
+            + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t584);
+        let t598: S = (t15 - t584 * t595) / S::constant(0.4212);
+        let t601: S = S::constant(0.1225)
+            + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t586);
+        let t604: S = (t20 - t586 * t601) / S::constant(0.0021);
+        let t610: S = t546 + S::constant(0.005) * t586;
+        let t612: S = t552 + S::constant(0.005) * t598;
+        let t614: S = t558 + S::constant(0.005) * t604;
         let t615: S = ::mpc_runtime::Scalar::cos(t610);
         let t616: S = t612 * t615;
-        let t617: S = t11 + t616;
         let t618: S = ::mpc_runtime::Scalar::sin(t610);
-        let t619: S = t612 * t618;
-        let t620: S = t12 + t619;
-        let t621: S = ::mpc_runtime::Scalar::abs(t612);
-        let t622: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t621;
-        let t623: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t622;
-        let t624: S = t612 * t623;
-        let t625: S = t15 - t624;
-        let t626: S = t625 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t627: S = ::mpc_runtime::Scalar::abs(t614);
-        let t628: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t627;
-        let t629: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t628;
-        let t630: S = t614 * t629;
-        let t631: S = t20 - t630;
-        let t632: S = t631 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t637: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t614;
-        let t638: S = t546 + t637;
-        let t639: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t626;
-        let t640: S = t552 + t639;
-        let t641: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t632;
-        let t642: S = t558 + t641;
+        let t623: S = S::constant(4.818)
+            + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t612);
+        let t626: S = (t15 - t612 * t623) / S::constant(0.4212);
+        let t629: S = S::constant(0.1225)
+            + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t614);
+        let t632: S = (t20 - t614 * t629) / S::constant(0.0021);
+        let t638: S = t546 + S::constant(0.01) * t614;
+        let t640: S = t552 + S::constant(0.01) * t626;
+        let t642: S = t558 + S::constant(0.01) * t632;
         let t643: S = ::mpc_runtime::Scalar::cos(t638);
         let t644: S = t640 * t643;
-        let t645: S = t11 + t644;
         let t646: S = ::mpc_runtime::Scalar::sin(t638);
-        let t647: S = t640 * t646;
-        let t648: S = t12 + t647;
-        let t649: S = ::mpc_runtime::Scalar::abs(t640);
-        let t650: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t649;
-        let t651: S = <S as ::mpc_runtime::Scalar>::constant(4.818) + t650;
-        let t652: S = t640 * t651;
-        let t653: S = t15 - t652;
-        let t654: S = t653 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t655: S = ::mpc_runtime::Scalar::abs(t642);
-        let t656: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t655;
-        let t657: S = <S as ::mpc_runtime::Scalar>::constant(0.1225) + t656;
-        let t658: S = t642 * t657;
-        let t659: S = t20 - t658;
-        let t660: S = t659 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t661: S = t589 + t617;
-        let t662: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t661;
-        let t663: S = t561 + t662;
-        let t664: S = t645 + t663;
-        let t665: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t664;
-        let t666: S = t534 + t665;
-        let t667: S = t592 + t620;
-        let t668: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t667;
-        let t669: S = t564 + t668;
-        let t670: S = t648 + t669;
-        let t671: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t670;
-        let t672: S = t540 + t671;
-        let t673: S = t586 + t614;
-        let t674: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t673;
-        let t675: S = t558 + t674;
-        let t676: S = t642 + t675;
-        let t677: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t676;
-        let t678: S = t546 + t677;
-        let t679: S = t598 + t626;
-        let t680: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t679;
-        let t681: S = t570 + t680;
-        let t682: S = t654 + t681;
-        let t683: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t682;
-        let t684: S = t552 + t683;
-        let t685: S = t604 + t632;
-        let t686: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t685;
-        let t687: S = t576 + t686;
-        let t688: S = t660 + t687;
-        let t689: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t688;
-        let t690: S = t558 + t689;
-        let t693: S = -t24;
-        let t694: S = t3 * t693;
+        let t651: S = S::constant(4.818)
+            + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t640);
+        let t657: S = S::constant(0.1225)
+            + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t642);
+        let t666: S = x[0]
+            + (t11 + t114 + (t11 + t22 + (t11 + t57 + (t11 + t85)) * S::constant(2.0)))
+                * S::constant(0.0016666666666666668)
+            + S::constant(0.0016666666666666668)
+                * (t11 + t248
+                    + (t11 + t164 + S::constant(2.0) * (t11 + t192 + (t11 + t220))))
+            + S::constant(0.0016666666666666668)
+                * (t11 + t380
+                    + (t11 + t296 + S::constant(2.0) * (t11 + t324 + (t11 + t352))))
+            + S::constant(0.0016666666666666668)
+                * (t11 + t512
+                    + (t11 + t428 + S::constant(2.0) * (t11 + t456 + (t11 + t484))))
+            + S::constant(0.0016666666666666668)
+                * (t11 + t644
+                    + (t11 + t560 + S::constant(2.0) * (t11 + t588 + (t11 + t616))));
+        let t672: S = x[1]
+            + S::constant(0.0016666666666666668)
+                * (t12 + t110 * t116
+                    + (t12 + t3 * t24
+                        + S::constant(2.0) * (t12 + t53 * t59 + (t12 + t81 * t87))))
+            + S::constant(0.0016666666666666668)
+                * (t12 + t244 * t250
+                    + (t12 + t156 * t166
+                        + S::constant(2.0) * (t12 + t188 * t194 + (t12 + t216 * t222))))
+            + S::constant(0.0016666666666666668)
+                * (t12 + t376 * t382
+                    + (t12 + t288 * t298
+                        + S::constant(2.0) * (t12 + t320 * t326 + (t12 + t348 * t354))))
+            + S::constant(0.0016666666666666668)
+                * (t12 + t508 * t514
+                    + (t12 + t420 * t430
+                        + S::constant(2.0) * (t12 + t452 * t458 + (t12 + t480 * t486))))
+            + S::constant(0.0016666666666666668)
+                * (t12 + t640 * t646
+                    + (t12 + t552 * t562
+                        + S::constant(2.0) * (t12 + t584 * t590 + (t12 + t612 * t618))));
+        let t678: S = t546
+            + S::constant(0.0016666666666666668)
+                * (t642 + (t558 + S::constant(2.0) * (t586 + t614)));
+        let t684: S = t552
+            + S::constant(0.0016666666666666668)
+                * ((t15 - t640 * t651) / S::constant(0.4212)
+                    + (t570 + S::constant(2.0) * (t598 + t626)));
+        let t690: S = t558
+            + S::constant(0.0016666666666666668)
+                * ((t20 - t642 * t657) / S::constant(0.0021)
+                    + (t576 + S::constant(2.0) * (t604 + t632)));
         let t697: S = -t59;
-        let t698: S = t53 * t697;
         let t701: S = -t87;
-        let t702: S = t81 * t701;
         let t705: S = -t116;
-        let t706: S = t110 * t705;
-        let t707: S = t698 + t702;
-        let t708: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t707;
-        let t709: S = t694 + t708;
-        let t710: S = t706 + t709;
-        let t711: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t710;
-        let t712: S = t57 + t85;
-        let t713: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t712;
-        let t714: S = t22 + t713;
-        let t715: S = t114 + t714;
-        let t716: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t715;
         let t717: S = -t166;
-        let t718: S = t156 * t717;
         let t723: S = -t194;
-        let t724: S = t188 * t723;
         let t729: S = -t222;
-        let t730: S = t216 * t729;
         let t735: S = -t250;
-        let t736: S = t244 * t735;
-        let t737: S = t724 + t730;
-        let t738: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t737;
-        let t739: S = t718 + t738;
-        let t740: S = t736 + t739;
-        let t741: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t740;
-        let t742: S = t711 + t741;
-        let t743: S = t192 + t220;
-        let t744: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t743;
-        let t745: S = t164 + t744;
-        let t746: S = t248 + t745;
-        let t747: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t746;
-        let t748: S = t716 + t747;
         let t749: S = -t298;
-        let t750: S = t288 * t749;
         let t755: S = -t326;
-        let t756: S = t320 * t755;
         let t761: S = -t354;
-        let t762: S = t348 * t761;
         let t767: S = -t382;
-        let t768: S = t376 * t767;
-        let t769: S = t756 + t762;
-        let t770: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t769;
-        let t771: S = t750 + t770;
-        let t772: S = t768 + t771;
-        let t773: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t772;
-        let t774: S = t742 + t773;
-        let t775: S = t324 + t352;
-        let t776: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t775;
-        let t777: S = t296 + t776;
-        let t778: S = t380 + t777;
-        let t779: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t778;
-        let t780: S = t748 + t779;
         let t781: S = -t430;
-        let t782: S = t420 * t781;
         let t787: S = -t458;
-        let t788: S = t452 * t787;
         let t793: S = -t486;
-        let t794: S = t480 * t793;
         let t799: S = -t514;
-        let t800: S = t508 * t799;
-        let t801: S = t788 + t794;
-        let t802: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t801;
-        let t803: S = t782 + t802;
-        let t804: S = t800 + t803;
-        let t805: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t804;
-        let t806: S = t774 + t805;
-        let t807: S = t456 + t484;
-        let t808: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t807;
-        let t809: S = t428 + t808;
-        let t810: S = t512 + t809;
-        let t811: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t810;
-        let t812: S = t780 + t811;
         let t813: S = -t562;
-        let t814: S = t552 * t813;
         let t819: S = -t590;
-        let t820: S = t584 * t819;
         let t825: S = -t618;
-        let t826: S = t612 * t825;
         let t831: S = -t646;
-        let t832: S = t640 * t831;
-        let t833: S = t820 + t826;
-        let t834: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t833;
-        let t835: S = t814 + t834;
-        let t836: S = t832 + t835;
-        let t837: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t836;
-        let t838: S = t806 + t837;
-        let t839: S = t588 + t616;
-        let t840: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t839;
-        let t841: S = t560 + t840;
-        let t842: S = t644 + t841;
-        let t843: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t842;
-        let t844: S = t812 + t843;
-        let t846: S = if ::mpc_runtime::Scalar::value(t3)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            <S as ::mpc_runtime::Scalar>::constant(1.0)
-        } else {
-            <S as ::mpc_runtime::Scalar>::constant(-1.0)
-        };
-        let t847: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t846;
-        let t848: S = t3 * t847;
-        let t849: S = t31 + t848;
-        let t850: S = -t849;
-        let t851: S = t850 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t854: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t851;
-        let t855: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t854;
-        let t856: S = t56 * t855;
-        let t857: S = t59 * t855;
-        let t858: S = -t855;
-        let t859: S = if ::mpc_runtime::Scalar::value(t53)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t855
-        } else {
-            t858
-        };
-        let t860: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t859;
-        let t861: S = t64 * t855;
-        let t862: S = t53 * t860;
-        let t863: S = t861 + t862;
-        let t864: S = -t863;
-        let t865: S = t864 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t868: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t865;
-        let t869: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t868;
-        let t870: S = t84 * t869;
-        let t871: S = t87 * t869;
-        let t872: S = -t869;
-        let t873: S = if ::mpc_runtime::Scalar::value(t81)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t869
-        } else {
-            t872
-        };
-        let t874: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t873;
-        let t875: S = t92 * t869;
-        let t876: S = t81 * t874;
-        let t877: S = t875 + t876;
-        let t878: S = -t877;
-        let t879: S = t878 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t882: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t879;
-        let t883: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t882;
-        let t884: S = t113 * t883;
-        let t885: S = t116 * t883;
-        let t886: S = -t883;
-        let t887: S = if ::mpc_runtime::Scalar::value(t110)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t883
-        } else {
-            t886
-        };
-        let t888: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t887;
-        let t889: S = t121 * t883;
-        let t890: S = t110 * t888;
-        let t891: S = t889 + t890;
-        let t892: S = -t891;
-        let t893: S = t892 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t894: S = t856 + t870;
-        let t895: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t894;
-        let t896: S = t21 + t895;
-        let t897: S = t884 + t896;
-        let t898: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t897;
-        let t899: S = t857 + t871;
-        let t900: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t899;
-        let t901: S = t24 + t900;
-        let t902: S = t885 + t901;
-        let t903: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t902;
-        let t904: S = t865 + t879;
-        let t905: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t904;
-        let t906: S = t851 + t905;
-        let t907: S = t893 + t906;
-        let t908: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t907;
-        let t909: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t908;
-        let t910: S = t163 * t909;
-        let t911: S = t166 * t909;
-        let t912: S = -t909;
-        let t913: S = if ::mpc_runtime::Scalar::value(t156)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t909
-        } else {
-            t912
-        };
-        let t914: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t913;
-        let t915: S = t171 * t909;
-        let t916: S = t156 * t914;
-        let t917: S = t915 + t916;
-        let t918: S = -t917;
-        let t919: S = t918 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t924: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t919;
-        let t925: S = t909 + t924;
-        let t926: S = t191 * t925;
-        let t927: S = t194 * t925;
-        let t928: S = -t925;
-        let t929: S = if ::mpc_runtime::Scalar::value(t188)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t925
-        } else {
-            t928
-        };
-        let t930: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t929;
-        let t931: S = t199 * t925;
-        let t932: S = t188 * t930;
-        let t933: S = t931 + t932;
-        let t934: S = -t933;
-        let t935: S = t934 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t940: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t935;
-        let t941: S = t909 + t940;
-        let t942: S = t219 * t941;
-        let t943: S = t222 * t941;
-        let t944: S = -t941;
-        let t945: S = if ::mpc_runtime::Scalar::value(t216)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t941
-        } else {
-            t944
-        };
-        let t946: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t945;
-        let t947: S = t227 * t941;
-        let t948: S = t216 * t946;
-        let t949: S = t947 + t948;
-        let t950: S = -t949;
-        let t951: S = t950 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t956: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t951;
-        let t957: S = t909 + t956;
-        let t958: S = t247 * t957;
-        let t959: S = t250 * t957;
-        let t960: S = -t957;
-        let t961: S = if ::mpc_runtime::Scalar::value(t244)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t957
-        } else {
-            t960
-        };
-        let t962: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t961;
-        let t963: S = t255 * t957;
-        let t964: S = t244 * t962;
-        let t965: S = t963 + t964;
-        let t966: S = -t965;
-        let t967: S = t966 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t968: S = t926 + t942;
-        let t969: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t968;
-        let t970: S = t910 + t969;
-        let t971: S = t958 + t970;
-        let t972: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t971;
-        let t973: S = t898 + t972;
-        let t974: S = t927 + t943;
-        let t975: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t974;
-        let t976: S = t911 + t975;
-        let t977: S = t959 + t976;
-        let t978: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t977;
-        let t979: S = t903 + t978;
-        let t980: S = t935 + t951;
-        let t981: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t980;
-        let t982: S = t919 + t981;
-        let t983: S = t967 + t982;
-        let t984: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t983;
-        let t985: S = t909 + t984;
-        let t986: S = t295 * t985;
-        let t987: S = t298 * t985;
-        let t988: S = -t985;
-        let t989: S = if ::mpc_runtime::Scalar::value(t288)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t985
-        } else {
-            t988
-        };
-        let t990: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t989;
-        let t991: S = t303 * t985;
-        let t992: S = t288 * t990;
-        let t993: S = t991 + t992;
-        let t994: S = -t993;
-        let t995: S = t994 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1000: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t995;
-        let t1001: S = t985 + t1000;
-        let t1002: S = t323 * t1001;
-        let t1003: S = t326 * t1001;
-        let t1004: S = -t1001;
-        let t1005: S = if ::mpc_runtime::Scalar::value(t320)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1001
-        } else {
-            t1004
-        };
-        let t1006: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1005;
-        let t1007: S = t331 * t1001;
-        let t1008: S = t320 * t1006;
-        let t1009: S = t1007 + t1008;
-        let t1010: S = -t1009;
-        let t1011: S = t1010 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1016: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1011;
-        let t1017: S = t985 + t1016;
-        let t1018: S = t351 * t1017;
-        let t1019: S = t354 * t1017;
-        let t1020: S = -t1017;
-        let t1021: S = if ::mpc_runtime::Scalar::value(t348)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1017
-        } else {
-            t1020
-        };
-        let t1022: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1021;
-        let t1023: S = t359 * t1017;
-        let t1024: S = t348 * t1022;
-        let t1025: S = t1023 + t1024;
-        let t1026: S = -t1025;
-        let t1027: S = t1026 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1032: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1027;
-        let t1033: S = t985 + t1032;
-        let t1034: S = t379 * t1033;
-        let t1035: S = t382 * t1033;
-        let t1036: S = -t1033;
-        let t1037: S = if ::mpc_runtime::Scalar::value(t376)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1033
-        } else {
-            t1036
-        };
-        let t1038: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1037;
-        let t1039: S = t387 * t1033;
-        let t1040: S = t376 * t1038;
-        let t1041: S = t1039 + t1040;
-        let t1042: S = -t1041;
-        let t1043: S = t1042 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1044: S = t1002 + t1018;
-        let t1045: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1044;
-        let t1046: S = t986 + t1045;
-        let t1047: S = t1034 + t1046;
-        let t1048: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1047;
-        let t1049: S = t973 + t1048;
-        let t1050: S = t1003 + t1019;
-        let t1051: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1050;
-        let t1052: S = t987 + t1051;
-        let t1053: S = t1035 + t1052;
-        let t1054: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1053;
-        let t1055: S = t979 + t1054;
-        let t1056: S = t1011 + t1027;
-        let t1057: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1056;
-        let t1058: S = t995 + t1057;
-        let t1059: S = t1043 + t1058;
-        let t1060: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1059;
-        let t1061: S = t985 + t1060;
-        let t1062: S = t427 * t1061;
-        let t1063: S = t430 * t1061;
-        let t1064: S = -t1061;
-        let t1065: S = if ::mpc_runtime::Scalar::value(t420)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1061
-        } else {
-            t1064
-        };
-        let t1066: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1065;
-        let t1067: S = t435 * t1061;
-        let t1068: S = t420 * t1066;
-        let t1069: S = t1067 + t1068;
-        let t1070: S = -t1069;
-        let t1071: S = t1070 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1076: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1071;
-        let t1077: S = t1061 + t1076;
-        let t1078: S = t455 * t1077;
-        let t1079: S = t458 * t1077;
-        let t1080: S = -t1077;
-        let t1081: S = if ::mpc_runtime::Scalar::value(t452)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1077
-        } else {
-            t1080
-        };
-        let t1082: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1081;
-        let t1083: S = t463 * t1077;
-        let t1084: S = t452 * t1082;
-        let t1085: S = t1083 + t1084;
-        let t1086: S = -t1085;
-        let t1087: S = t1086 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1092: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1087;
-        let t1093: S = t1061 + t1092;
-        let t1094: S = t483 * t1093;
-        let t1095: S = t486 * t1093;
-        let t1096: S = -t1093;
-        let t1097: S = if ::mpc_runtime::Scalar::value(t480)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1093
-        } else {
-            t1096
-        };
-        let t1098: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1097;
-        let t1099: S = t491 * t1093;
-        let t1100: S = t480 * t1098;
-        let t1101: S = t1099 + t1100;
-        let t1102: S = -t1101;
-        let t1103: S = t1102 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1108: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1103;
-        let t1109: S = t1061 + t1108;
-        let t1110: S = t511 * t1109;
-        let t1111: S = t514 * t1109;
-        let t1112: S = -t1109;
-        let t1113: S = if ::mpc_runtime::Scalar::value(t508)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1109
-        } else {
-            t1112
-        };
-        let t1114: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1113;
-        let t1115: S = t519 * t1109;
-        let t1116: S = t508 * t1114;
-        let t1117: S = t1115 + t1116;
-        let t1118: S = -t1117;
-        let t1119: S = t1118 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1120: S = t1078 + t1094;
-        let t1121: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1120;
-        let t1122: S = t1062 + t1121;
-        let t1123: S = t1110 + t1122;
-        let t1124: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1123;
-        let t1125: S = t1049 + t1124;
-        let t1126: S = t1079 + t1095;
-        let t1127: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1126;
-        let t1128: S = t1063 + t1127;
-        let t1129: S = t1111 + t1128;
-        let t1130: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1129;
-        let t1131: S = t1055 + t1130;
-        let t1132: S = t1087 + t1103;
-        let t1133: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1132;
-        let t1134: S = t1071 + t1133;
-        let t1135: S = t1119 + t1134;
-        let t1136: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1135;
-        let t1137: S = t1061 + t1136;
-        let t1138: S = t559 * t1137;
-        let t1139: S = t562 * t1137;
-        let t1140: S = -t1137;
-        let t1141: S = if ::mpc_runtime::Scalar::value(t552)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1137
-        } else {
-            t1140
-        };
-        let t1142: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1141;
-        let t1143: S = t567 * t1137;
-        let t1144: S = t552 * t1142;
-        let t1145: S = t1143 + t1144;
-        let t1146: S = -t1145;
-        let t1147: S = t1146 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1152: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1147;
-        let t1153: S = t1137 + t1152;
-        let t1154: S = t587 * t1153;
-        let t1155: S = t590 * t1153;
-        let t1156: S = -t1153;
-        let t1157: S = if ::mpc_runtime::Scalar::value(t584)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1153
-        } else {
-            t1156
-        };
-        let t1158: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1157;
-        let t1159: S = t595 * t1153;
-        let t1160: S = t584 * t1158;
-        let t1161: S = t1159 + t1160;
-        let t1162: S = -t1161;
-        let t1163: S = t1162 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1168: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1163;
-        let t1169: S = t1137 + t1168;
-        let t1170: S = t615 * t1169;
-        let t1171: S = t618 * t1169;
-        let t1172: S = -t1169;
-        let t1173: S = if ::mpc_runtime::Scalar::value(t612)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1169
-        } else {
-            t1172
-        };
-        let t1174: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1173;
-        let t1175: S = t623 * t1169;
-        let t1176: S = t612 * t1174;
-        let t1177: S = t1175 + t1176;
-        let t1178: S = -t1177;
-        let t1179: S = t1178 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1184: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1179;
-        let t1185: S = t1137 + t1184;
-        let t1186: S = t643 * t1185;
-        let t1187: S = t646 * t1185;
-        let t1188: S = -t1185;
-        let t1189: S = if ::mpc_runtime::Scalar::value(t640)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1185
-        } else {
-            t1188
-        };
-        let t1190: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1189;
-        let t1191: S = t651 * t1185;
-        let t1192: S = t640 * t1190;
-        let t1193: S = t1191 + t1192;
-        let t1194: S = -t1193;
-        let t1195: S = t1194 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1196: S = t1154 + t1170;
-        let t1197: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1196;
-        let t1198: S = t1138 + t1197;
-        let t1199: S = t1186 + t1198;
-        let t1200: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1199;
-        let t1201: S = t1125 + t1200;
-        let t1202: S = t1155 + t1171;
-        let t1203: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1202;
-        let t1204: S = t1139 + t1203;
-        let t1205: S = t1187 + t1204;
-        let t1206: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1205;
-        let t1207: S = t1131 + t1206;
-        let t1208: S = t1163 + t1179;
-        let t1209: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1208;
-        let t1210: S = t1147 + t1209;
-        let t1211: S = t1195 + t1210;
-        let t1212: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1211;
-        let t1213: S = t1137 + t1212;
-        let t1214: S = if ::mpc_runtime::Scalar::value(t4)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            <S as ::mpc_runtime::Scalar>::constant(1.0)
-        } else {
-            <S as ::mpc_runtime::Scalar>::constant(-1.0)
-        };
-        let t1215: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1214;
-        let t1216: S = t4 * t1215;
-        let t1217: S = t40 + t1216;
-        let t1218: S = -t1217;
-        let t1219: S = t1218 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1220: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1219;
-        let t1221: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t1220;
-        let t1222: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t697;
-        let t1223: S = t53 * t1222;
-        let t1224: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t56;
-        let t1225: S = t53 * t1224;
-        let t1226: S = -t1221;
-        let t1227: S = if ::mpc_runtime::Scalar::value(t55)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1221
-        } else {
-            t1226
-        };
-        let t1228: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1227;
-        let t1229: S = t70 * t1221;
-        let t1230: S = t55 * t1228;
-        let t1231: S = t1229 + t1230;
-        let t1232: S = -t1231;
-        let t1233: S = t1232 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1236: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1221;
-        let t1237: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1233;
-        let t1238: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t1237;
-        let t1239: S = t701 * t1236;
-        let t1240: S = t81 * t1239;
-        let t1241: S = t84 * t1236;
-        let t1242: S = t81 * t1241;
-        let t1243: S = -t1238;
-        let t1244: S = if ::mpc_runtime::Scalar::value(t83)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1238
-        } else {
-            t1243
-        };
-        let t1245: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1244;
-        let t1246: S = t98 * t1238;
-        let t1247: S = t83 * t1245;
-        let t1248: S = t1246 + t1247;
-        let t1249: S = -t1248;
-        let t1250: S = t1249 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1253: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1238;
-        let t1254: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1250;
-        let t1255: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t1254;
-        let t1256: S = t705 * t1253;
-        let t1257: S = t110 * t1256;
-        let t1258: S = t113 * t1253;
-        let t1259: S = t110 * t1258;
-        let t1260: S = -t1255;
-        let t1261: S = if ::mpc_runtime::Scalar::value(t112)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1255
-        } else {
-            t1260
-        };
-        let t1262: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1261;
-        let t1263: S = t127 * t1255;
-        let t1264: S = t112 * t1262;
-        let t1265: S = t1263 + t1264;
-        let t1266: S = -t1265;
-        let t1267: S = t1266 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1268: S = t1223 + t1240;
-        let t1269: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1268;
-        let t1270: S = t1257 + t1269;
-        let t1271: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1270;
-        let t1272: S = t1225 + t1242;
-        let t1273: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1272;
-        let t1274: S = t1259 + t1273;
-        let t1275: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1274;
-        let t1276: S = t1221 + t1238;
-        let t1277: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1276;
-        let t1278: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t1277;
-        let t1279: S = t1255 + t1278;
-        let t1280: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1279;
-        let t1281: S = t1233 + t1250;
-        let t1282: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1281;
-        let t1283: S = t1219 + t1282;
-        let t1284: S = t1267 + t1283;
-        let t1285: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1284;
-        let t1286: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t1285;
-        let t1287: S = t717 * t1280;
-        let t1288: S = t156 * t1287;
-        let t1289: S = t163 * t1280;
-        let t1290: S = t156 * t1289;
-        let t1291: S = -t1286;
-        let t1292: S = if ::mpc_runtime::Scalar::value(t162)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1286
-        } else {
-            t1291
-        };
-        let t1293: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1292;
-        let t1294: S = t177 * t1286;
-        let t1295: S = t162 * t1293;
-        let t1296: S = t1294 + t1295;
-        let t1297: S = -t1296;
-        let t1298: S = t1297 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1303: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1286;
-        let t1304: S = t1280 + t1303;
-        let t1305: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1298;
-        let t1306: S = t1286 + t1305;
-        let t1307: S = t723 * t1304;
-        let t1308: S = t188 * t1307;
-        let t1309: S = t191 * t1304;
-        let t1310: S = t188 * t1309;
-        let t1311: S = -t1306;
-        let t1312: S = if ::mpc_runtime::Scalar::value(t190)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1306
-        } else {
-            t1311
-        };
-        let t1313: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1312;
-        let t1314: S = t205 * t1306;
-        let t1315: S = t190 * t1313;
-        let t1316: S = t1314 + t1315;
-        let t1317: S = -t1316;
-        let t1318: S = t1317 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1323: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1306;
-        let t1324: S = t1280 + t1323;
-        let t1325: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1318;
-        let t1326: S = t1286 + t1325;
-        let t1327: S = t729 * t1324;
-        let t1328: S = t216 * t1327;
-        let t1329: S = t219 * t1324;
-        let t1330: S = t216 * t1329;
-        let t1331: S = -t1326;
-        let t1332: S = if ::mpc_runtime::Scalar::value(t218)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1326
-        } else {
-            t1331
-        };
-        let t1333: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1332;
-        let t1334: S = t233 * t1326;
-        let t1335: S = t218 * t1333;
-        let t1336: S = t1334 + t1335;
-        let t1337: S = -t1336;
-        let t1338: S = t1337 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1343: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1326;
-        let t1344: S = t1280 + t1343;
-        let t1345: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1338;
-        let t1346: S = t1286 + t1345;
-        let t1347: S = t735 * t1344;
-        let t1348: S = t244 * t1347;
-        let t1349: S = t247 * t1344;
-        let t1350: S = t244 * t1349;
-        let t1351: S = -t1346;
-        let t1352: S = if ::mpc_runtime::Scalar::value(t246)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1346
-        } else {
-            t1351
-        };
-        let t1353: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1352;
-        let t1354: S = t261 * t1346;
-        let t1355: S = t246 * t1353;
-        let t1356: S = t1354 + t1355;
-        let t1357: S = -t1356;
-        let t1358: S = t1357 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1359: S = t1308 + t1328;
-        let t1360: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1359;
-        let t1361: S = t1288 + t1360;
-        let t1362: S = t1348 + t1361;
-        let t1363: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1362;
-        let t1364: S = t1271 + t1363;
-        let t1365: S = t1310 + t1330;
-        let t1366: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1365;
-        let t1367: S = t1290 + t1366;
-        let t1368: S = t1350 + t1367;
-        let t1369: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1368;
-        let t1370: S = t1275 + t1369;
-        let t1371: S = t1306 + t1326;
-        let t1372: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1371;
-        let t1373: S = t1286 + t1372;
-        let t1374: S = t1346 + t1373;
-        let t1375: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1374;
-        let t1376: S = t1280 + t1375;
-        let t1377: S = t1318 + t1338;
-        let t1378: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1377;
-        let t1379: S = t1298 + t1378;
-        let t1380: S = t1358 + t1379;
-        let t1381: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1380;
-        let t1382: S = t1286 + t1381;
-        let t1383: S = t749 * t1376;
-        let t1384: S = t288 * t1383;
-        let t1385: S = t295 * t1376;
-        let t1386: S = t288 * t1385;
-        let t1387: S = -t1382;
-        let t1388: S = if ::mpc_runtime::Scalar::value(t294)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1382
-        } else {
-            t1387
-        };
-        let t1389: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1388;
-        let t1390: S = t309 * t1382;
-        let t1391: S = t294 * t1389;
-        let t1392: S = t1390 + t1391;
-        let t1393: S = -t1392;
-        let t1394: S = t1393 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1399: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1382;
-        let t1400: S = t1376 + t1399;
-        let t1401: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1394;
-        let t1402: S = t1382 + t1401;
-        let t1403: S = t755 * t1400;
-        let t1404: S = t320 * t1403;
-        let t1405: S = t323 * t1400;
-        let t1406: S = t320 * t1405;
-        let t1407: S = -t1402;
-        let t1408: S = if ::mpc_runtime::Scalar::value(t322)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1402
-        } else {
-            t1407
-        };
-        let t1409: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1408;
-        let t1410: S = t337 * t1402;
-        let t1411: S = t322 * t1409;
-        let t1412: S = t1410 + t1411;
-        let t1413: S = -t1412;
-        let t1414: S = t1413 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1419: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1402;
-        let t1420: S = t1376 + t1419;
-        let t1421: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1414;
-        let t1422: S = t1382 + t1421;
-        let t1423: S = t761 * t1420;
-        let t1424: S = t348 * t1423;
-        let t1425: S = t351 * t1420;
-        let t1426: S = t348 * t1425;
-        let t1427: S = -t1422;
-        let t1428: S = if ::mpc_runtime::Scalar::value(t350)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1422
-        } else {
-            t1427
-        };
-        let t1429: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1428;
-        let t1430: S = t365 * t1422;
-        let t1431: S = t350 * t1429;
-        let t1432: S = t1430 + t1431;
-        let t1433: S = -t1432;
-        let t1434: S = t1433 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1439: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1422;
-        let t1440: S = t1376 + t1439;
-        let t1441: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1434;
-        let t1442: S = t1382 + t1441;
-        let t1443: S = t767 * t1440;
-        let t1444: S = t376 * t1443;
-        let t1445: S = t379 * t1440;
-        let t1446: S = t376 * t1445;
-        let t1447: S = -t1442;
-        let t1448: S = if ::mpc_runtime::Scalar::value(t378)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1442
-        } else {
-            t1447
-        };
-        let t1449: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1448;
-        let t1450: S = t393 * t1442;
-        let t1451: S = t378 * t1449;
-        let t1452: S = t1450 + t1451;
-        let t1453: S = -t1452;
-        let t1454: S = t1453 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1455: S = t1404 + t1424;
-        let t1456: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1455;
-        let t1457: S = t1384 + t1456;
-        let t1458: S = t1444 + t1457;
-        let t1459: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1458;
-        let t1460: S = t1364 + t1459;
-        let t1461: S = t1406 + t1426;
-        let t1462: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1461;
-        let t1463: S = t1386 + t1462;
-        let t1464: S = t1446 + t1463;
-        let t1465: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1464;
-        let t1466: S = t1370 + t1465;
-        let t1467: S = t1402 + t1422;
-        let t1468: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1467;
-        let t1469: S = t1382 + t1468;
-        let t1470: S = t1442 + t1469;
-        let t1471: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1470;
-        let t1472: S = t1376 + t1471;
-        let t1473: S = t1414 + t1434;
-        let t1474: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1473;
-        let t1475: S = t1394 + t1474;
-        let t1476: S = t1454 + t1475;
-        let t1477: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1476;
-        let t1478: S = t1382 + t1477;
-        let t1479: S = t781 * t1472;
-        let t1480: S = t420 * t1479;
-        let t1481: S = t427 * t1472;
-        let t1482: S = t420 * t1481;
-        let t1483: S = -t1478;
-        let t1484: S = if ::mpc_runtime::Scalar::value(t426)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1478
-        } else {
-            t1483
-        };
-        let t1485: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1484;
-        let t1486: S = t441 * t1478;
-        let t1487: S = t426 * t1485;
-        let t1488: S = t1486 + t1487;
-        let t1489: S = -t1488;
-        let t1490: S = t1489 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1495: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1478;
-        let t1496: S = t1472 + t1495;
-        let t1497: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1490;
-        let t1498: S = t1478 + t1497;
-        let t1499: S = t787 * t1496;
-        let t1500: S = t452 * t1499;
-        let t1501: S = t455 * t1496;
-        let t1502: S = t452 * t1501;
-        let t1503: S = -t1498;
-        let t1504: S = if ::mpc_runtime::Scalar::value(t454)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1498
-        } else {
-            t1503
-        };
-        let t1505: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1504;
-        let t1506: S = t469 * t1498;
-        let t1507: S = t454 * t1505;
-        let t1508: S = t1506 + t1507;
-        let t1509: S = -t1508;
-        let t1510: S = t1509 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1515: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1498;
-        let t1516: S = t1472 + t1515;
-        let t1517: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1510;
-        let t1518: S = t1478 + t1517;
-        let t1519: S = t793 * t1516;
-        let t1520: S = t480 * t1519;
-        let t1521: S = t483 * t1516;
-        let t1522: S = t480 * t1521;
-        let t1523: S = -t1518;
-        let t1524: S = if ::mpc_runtime::Scalar::value(t482)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1518
-        } else {
-            t1523
-        };
-        let t1525: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1524;
-        let t1526: S = t497 * t1518;
-        let t1527: S = t482 * t1525;
-        let t1528: S = t1526 + t1527;
-        let t1529: S = -t1528;
-        let t1530: S = t1529 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1535: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1518;
-        let t1536: S = t1472 + t1535;
-        let t1537: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1530;
-        let t1538: S = t1478 + t1537;
-        let t1539: S = t799 * t1536;
-        let t1540: S = t508 * t1539;
-        let t1541: S = t511 * t1536;
-        let t1542: S = t508 * t1541;
-        let t1543: S = -t1538;
-        let t1544: S = if ::mpc_runtime::Scalar::value(t510)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1538
-        } else {
-            t1543
-        };
-        let t1545: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1544;
-        let t1546: S = t525 * t1538;
-        let t1547: S = t510 * t1545;
-        let t1548: S = t1546 + t1547;
-        let t1549: S = -t1548;
-        let t1550: S = t1549 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1551: S = t1500 + t1520;
-        let t1552: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1551;
-        let t1553: S = t1480 + t1552;
-        let t1554: S = t1540 + t1553;
-        let t1555: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1554;
-        let t1556: S = t1460 + t1555;
-        let t1557: S = t1502 + t1522;
-        let t1558: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1557;
-        let t1559: S = t1482 + t1558;
-        let t1560: S = t1542 + t1559;
-        let t1561: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1560;
-        let t1562: S = t1466 + t1561;
-        let t1563: S = t1498 + t1518;
-        let t1564: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1563;
-        let t1565: S = t1478 + t1564;
-        let t1566: S = t1538 + t1565;
-        let t1567: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1566;
-        let t1568: S = t1472 + t1567;
-        let t1569: S = t1510 + t1530;
-        let t1570: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1569;
-        let t1571: S = t1490 + t1570;
-        let t1572: S = t1550 + t1571;
-        let t1573: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1572;
-        let t1574: S = t1478 + t1573;
-        let t1575: S = t813 * t1568;
-        let t1576: S = t552 * t1575;
-        let t1577: S = t559 * t1568;
-        let t1578: S = t552 * t1577;
-        let t1579: S = -t1574;
-        let t1580: S = if ::mpc_runtime::Scalar::value(t558)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1574
-        } else {
-            t1579
-        };
-        let t1581: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1580;
-        let t1582: S = t573 * t1574;
-        let t1583: S = t558 * t1581;
-        let t1584: S = t1582 + t1583;
-        let t1585: S = -t1584;
-        let t1586: S = t1585 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1591: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1574;
-        let t1592: S = t1568 + t1591;
-        let t1593: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1586;
-        let t1594: S = t1574 + t1593;
-        let t1595: S = t819 * t1592;
-        let t1596: S = t584 * t1595;
-        let t1597: S = t587 * t1592;
-        let t1598: S = t584 * t1597;
-        let t1599: S = -t1594;
-        let t1600: S = if ::mpc_runtime::Scalar::value(t586)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1594
-        } else {
-            t1599
-        };
-        let t1601: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1600;
-        let t1602: S = t601 * t1594;
-        let t1603: S = t586 * t1601;
-        let t1604: S = t1602 + t1603;
-        let t1605: S = -t1604;
-        let t1606: S = t1605 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1611: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1594;
-        let t1612: S = t1568 + t1611;
-        let t1613: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1606;
-        let t1614: S = t1574 + t1613;
-        let t1615: S = t825 * t1612;
-        let t1616: S = t612 * t1615;
-        let t1617: S = t615 * t1612;
-        let t1618: S = t612 * t1617;
-        let t1619: S = -t1614;
-        let t1620: S = if ::mpc_runtime::Scalar::value(t614)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1614
-        } else {
-            t1619
-        };
-        let t1621: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1620;
-        let t1622: S = t629 * t1614;
-        let t1623: S = t614 * t1621;
-        let t1624: S = t1622 + t1623;
-        let t1625: S = -t1624;
-        let t1626: S = t1625 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1631: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1614;
-        let t1632: S = t1568 + t1631;
-        let t1633: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1626;
-        let t1634: S = t1574 + t1633;
-        let t1635: S = t831 * t1632;
-        let t1636: S = t640 * t1635;
-        let t1637: S = t643 * t1632;
-        let t1638: S = t640 * t1637;
-        let t1639: S = -t1634;
-        let t1640: S = if ::mpc_runtime::Scalar::value(t642)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1634
-        } else {
-            t1639
-        };
-        let t1641: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1640;
-        let t1642: S = t657 * t1634;
-        let t1643: S = t642 * t1641;
-        let t1644: S = t1642 + t1643;
-        let t1645: S = -t1644;
-        let t1646: S = t1645 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1647: S = t1596 + t1616;
-        let t1648: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1647;
-        let t1649: S = t1576 + t1648;
-        let t1650: S = t1636 + t1649;
-        let t1651: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1650;
-        let t1652: S = t1556 + t1651;
-        let t1653: S = t1598 + t1618;
-        let t1654: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1653;
-        let t1655: S = t1578 + t1654;
-        let t1656: S = t1638 + t1655;
-        let t1657: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1656;
-        let t1658: S = t1562 + t1657;
-        let t1659: S = t1594 + t1614;
-        let t1660: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1659;
-        let t1661: S = t1574 + t1660;
-        let t1662: S = t1634 + t1661;
-        let t1663: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1662;
-        let t1664: S = t1568 + t1663;
-        let t1665: S = t1606 + t1626;
-        let t1666: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1665;
-        let t1667: S = t1586 + t1666;
-        let t1668: S = t1646 + t1667;
-        let t1669: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1668;
-        let t1670: S = t1574 + t1669;
-        let t1676: S = t56
-            * <S as ::mpc_runtime::Scalar>::constant(0.011870845204178538);
-        let t1677: S = t59
-            * <S as ::mpc_runtime::Scalar>::constant(0.011870845204178538);
-        let t1679: S = if ::mpc_runtime::Scalar::value(t53)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            <S as ::mpc_runtime::Scalar>::constant(0.011870845204178538)
-        } else {
-            <S as ::mpc_runtime::Scalar>::constant(-0.011870845204178538)
-        };
-        let t1680: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1679;
-        let t1681: S = t64
-            * <S as ::mpc_runtime::Scalar>::constant(0.011870845204178538);
-        let t1682: S = t53 * t1680;
-        let t1683: S = t1681 + t1682;
-        let t1684: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1683;
-        let t1685: S = t1684 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1687: S = if ::mpc_runtime::Scalar::value(t55)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            <S as ::mpc_runtime::Scalar>::constant(-0.23809523809523814)
-        } else {
-            <S as ::mpc_runtime::Scalar>::constant(0.23809523809523814)
-        };
-        let t1688: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1687;
-        let t1689: S = t70
-            * <S as ::mpc_runtime::Scalar>::constant(-0.23809523809523814);
-        let t1690: S = t55 * t1688;
-        let t1691: S = t1689 + t1690;
-        let t1692: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1691;
-        let t1693: S = t1692 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1698: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1685;
-        let t1699: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1693;
-        let t1700: S = t701
-            * <S as ::mpc_runtime::Scalar>::constant(-0.0011904761904761908);
+        let t838: S = S::constant(0.0016666666666666668)
+            * (t110 * t705 + (t3 * -t24 + S::constant(2.0) * (t53 * t697 + t81 * t701)))
+            + S::constant(0.0016666666666666668)
+                * (t244 * t735
+                    + (t156 * t717 + S::constant(2.0) * (t188 * t723 + t216 * t729)))
+            + S::constant(0.0016666666666666668)
+                * (t376 * t767
+                    + (t288 * t749 + S::constant(2.0) * (t320 * t755 + t348 * t761)))
+            + S::constant(0.0016666666666666668)
+                * (t508 * t799
+                    + (t420 * t781 + S::constant(2.0) * (t452 * t787 + t480 * t793)))
+            + S::constant(0.0016666666666666668)
+                * (t640 * t831
+                    + (t552 * t813 + S::constant(2.0) * (t584 * t819 + t612 * t825)));
+        let t844: S = S::constant(0.0016666666666666668)
+            * (t114 + (t22 + S::constant(2.0) * (t57 + t85)))
+            + S::constant(0.0016666666666666668)
+                * (t248 + (t164 + S::constant(2.0) * (t192 + t220)))
+            + S::constant(0.0016666666666666668)
+                * (t380 + (t296 + S::constant(2.0) * (t324 + t352)))
+            + S::constant(0.0016666666666666668)
+                * (t512 + (t428 + S::constant(2.0) * (t456 + t484)))
+            + S::constant(0.0016666666666666668)
+                * (t644 + (t560 + S::constant(2.0) * (t588 + t616)));
+        let t851: S = -(t31
+            + t3
+                * (S::constant(4.8276)
+                    * (if ::mpc_runtime::Scalar::value(t3)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        S::constant(1.0)
+                    } else {
+                        S::constant(-1.0)
+                    }))) / S::constant(0.4212);
+        let t855: S = S::constant(1.0) + S::constant(0.005) * t851;
+        let t865: S = -(t64 * t855
+            + t53
+                * (S::constant(4.8276)
+                    * (if ::mpc_runtime::Scalar::value(t53)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        t855
+                    } else {
+                        -t855
+                    }))) / S::constant(0.4212);
+        let t869: S = S::constant(1.0) + S::constant(0.005) * t865;
+        let t879: S = -(t92 * t869
+            + t81
+                * (S::constant(4.8276)
+                    * (if ::mpc_runtime::Scalar::value(t81)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        t869
+                    } else {
+                        -t869
+                    }))) / S::constant(0.4212);
+        let t883: S = S::constant(1.0) + S::constant(0.01) * t879;
+        let t909: S = S::constant(1.0)
+            + S::constant(0.0016666666666666668)
+                * (-(t121 * t883
+                    + t110
+                        * (S::constant(4.8276)
+                            * (if ::mpc_runtime::Scalar::value(t110)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t883
+                            } else {
+                                -t883
+                            }))) / S::constant(0.4212)
+                    + (t851 + S::constant(2.0) * (t865 + t879)));
+        let t919: S = -(t171 * t909
+            + t156
+                * (S::constant(4.8276)
+                    * (if ::mpc_runtime::Scalar::value(t156)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        t909
+                    } else {
+                        -t909
+                    }))) / S::constant(0.4212);
+        let t925: S = t909 + S::constant(0.005) * t919;
+        let t935: S = -(t199 * t925
+            + t188
+                * (S::constant(4.8276)
+                    * (if ::mpc_runtime::Scalar::value(t188)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        t925
+                    } else {
+                        -t925
+                    }))) / S::constant(0.4212);
+        let t941: S = t909 + S::constant(0.005) * t935;
+        let t951: S = -(t227 * t941
+            + t216
+                * (S::constant(4.8276)
+                    * (if ::mpc_runtime::Scalar::value(t216)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        t941
+                    } else {
+                        -t941
+                    }))) / S::constant(0.4212);
+        let t957: S = t909 + S::constant(0.01) * t951;
+        let t985: S = t909
+            + S::constant(0.0016666666666666668)
+                * (-(t255 * t957
+                    + t244
+                        * (S::constant(4.8276)
+                            * (if ::mpc_runtime::Scalar::value(t244)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t957
+                            } else {
+                                -t957
+                            }))) / S::constant(0.4212)
+                    + (t919 + S::constant(2.0) * (t935 + t951)));
+        let t995: S = -(t303 * t985
+            + t288
+                * (S::constant(4.8276)
+                    * (if ::mpc_runtime::Scalar::value(t288)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        t985
+                    } else {
+                        -t985
+                    }))) / S::constant(0.4212);
+        let t1001: S = t985 + S::constant(0.005) * t995;
+        let t1011: S = -(t331 * t1001
+            + t320
+                * (S::constant(4.8276)
+                    * (if ::mpc_runtime::Scalar::value(t320)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        t1001
+                    } else {
+                        -t1001
+                    }))) / S::constant(0.4212);
+        let t1017: S = t985 + S::constant(0.005) * t1011;
+        let t1027: S = -(t359 * t1017
+            + t348
+                * (S::constant(4.8276)
+                    * (if ::mpc_runtime::Scalar::value(t348)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        t1017
+                    } else {
+                        -t1017
+                    }))) / S::constant(0.4212);
+        let t1033: S = t985 + S::constant(0.01) * t1027;
+        let t1061: S = t985
+            + S::constant(0.0016666666666666668)
+                * (-(t387 * t1033
+                    + t376
+                        * (S::constant(4.8276)
+                            * (if ::mpc_runtime::Scalar::value(t376)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t1033
+                            } else {
+                                -t1033
+                            }))) / S::constant(0.4212)
+                    + (t995 + S::constant(2.0) * (t1011 + t1027)));
+        let t1071: S = -(t435 * t1061
+            + t420
+                * (S::constant(4.8276)
+                    * (if ::mpc_runtime::Scalar::value(t420)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        t1061
+                    } else {
+                        -t1061
+                    }))) / S::constant(0.4212);
+        let t1077: S = t1061 + S::constant(0.005) * t1071;
+        let t1087: S = -(t463 * t1077
+            + t452
+                * (S::constant(4.8276)
+                    * (if ::mpc_runtime::Scalar::value(t452)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        t1077
+                    } else {
+                        -t1077
+                    }))) / S::constant(0.4212);
+        let t1093: S = t1061 + S::constant(0.005) * t1087;
+        let t1103: S = -(t491 * t1093
+            + t480
+                * (S::constant(4.8276)
+                    * (if ::mpc_runtime::Scalar::value(t480)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        t1093
+                    } else {
+                        -t1093
+                    }))) / S::constant(0.4212);
+        let t1109: S = t1061 + S::constant(0.01) * t1103;
+        let t1137: S = t1061
+            + S::constant(0.0016666666666666668)
+                * (-(t519 * t1109
+                    + t508
+                        * (S::constant(4.8276)
+                            * (if ::mpc_runtime::Scalar::value(t508)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t1109
+                            } else {
+                                -t1109
+                            }))) / S::constant(0.4212)
+                    + (t1071 + S::constant(2.0) * (t1087 + t1103)));
+        let t1147: S = -(t567 * t1137
+            + t552
+                * (S::constant(4.8276)
+                    * (if ::mpc_runtime::Scalar::value(t552)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        t1137
+                    } else {
+                        -t1137
+                    }))) / S::constant(0.4212);
+        let t1153: S = t1137 + S::constant(0.005) * t1147;
+        let t1163: S = -(t595 * t1153
+            + t584
+                * (S::constant(4.8276)
+                    * (if ::mpc_runtime::Scalar::value(t584)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        t1153
+                    } else {
+                        -t1153
+                    }))) / S::constant(0.4212);
+        let t1169: S = t1137 + S::constant(0.005) * t1163;
+        let t1179: S = -(t623 * t1169
+            + t612
+                * (S::constant(4.8276)
+                    * (if ::mpc_runtime::Scalar::value(t612)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        t1169
+                    } else {
+                        -t1169
+                    }))) / S::constant(0.4212);
+        let t1185: S = t1137 + S::constant(0.01) * t1179;
+        let t1201: S = S::constant(0.0016666666666666668)
+            * (t113 * t883 + (t21 + S::constant(2.0) * (t56 * t855 + t84 * t869)))
+            + S::constant(0.0016666666666666668)
+                * (t247 * t957
+                    + (t163 * t909 + S::constant(2.0) * (t191 * t925 + t219 * t941)))
+            + S::constant(0.0016666666666666668)
+                * (t379 * t1033
+                    + (t295 * t985 + S::constant(2.0) * (t323 * t1001 + t351 * t1017)))
+            + S::constant(0.0016666666666666668)
+                * (t511 * t1109
+                    + (t427 * t1061 + S::constant(2.0) * (t455 * t1077 + t483 * t1093)))
+            + S::constant(0.0016666666666666668)
+                * (t643 * t1185
+                    + (t559 * t1137 + S::constant(2.0) * (t587 * t1153 + t615 * t1169)));
+        let t1207: S = S::constant(0.0016666666666666668)
+            * (t116 * t883 + (t24 + S::constant(2.0) * (t59 * t855 + t87 * t869)))
+            + S::constant(0.0016666666666666668)
+                * (t250 * t957
+                    + (t166 * t909 + S::constant(2.0) * (t194 * t925 + t222 * t941)))
+            + S::constant(0.0016666666666666668)
+                * (t382 * t1033
+                    + (t298 * t985 + S::constant(2.0) * (t326 * t1001 + t354 * t1017)))
+            + S::constant(0.0016666666666666668)
+                * (t514 * t1109
+                    + (t430 * t1061 + S::constant(2.0) * (t458 * t1077 + t486 * t1093)))
+            + S::constant(0.0016666666666666668)
+                * (t646 * t1185
+                    + (t562 * t1137 + S::constant(2.0) * (t590 * t1153 + t618 * t1169)));
+        let t1213: S = t1137
+            + S::constant(0.0016666666666666668)
+                * (-(t651 * t1185
+                    + t640
+                        * (S::constant(4.8276)
+                            * (if ::mpc_runtime::Scalar::value(t640)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t1185
+                            } else {
+                                -t1185
+                            }))) / S::constant(0.4212)
+                    + (t1147 + S::constant(2.0) * (t1163 + t1179)));
+        let t1219: S = -(t40
+            + t4
+                * (S::constant(0.00032702)
+                    * (if ::mpc_runtime::Scalar::value(t4)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        S::constant(1.0)
+                    } else {
+                        S::constant(-1.0)
+                    }))) / S::constant(0.0021);
+        let t1221: S = S::constant(1.0) + S::constant(0.005) * t1219;
+        let t1233: S = -(t70 * t1221
+            + t55
+                * (S::constant(0.00032702)
+                    * (if ::mpc_runtime::Scalar::value(t55)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        t1221
+                    } else {
+                        -t1221
+                    }))) / S::constant(0.0021);
+        let t1236: S = S::constant(0.005) * t1221;
+        let t1238: S = S::constant(1.0) + S::constant(0.005) * t1233;
+        let t1250: S = -(t98 * t1238
+            + t83
+                * (S::constant(0.00032702)
+                    * (if ::mpc_runtime::Scalar::value(t83)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        t1238
+                    } else {
+                        -t1238
+                    }))) / S::constant(0.0021);
+        let t1253: S = S::constant(0.01) * t1238;
+        let t1255: S = S::constant(1.0) + S::constant(0.01) * t1250;
+        let t1280: S = S::constant(0.0016666666666666668)
+            * (t1255 + (S::constant(1.0) + S::constant(2.0) * (t1221 + t1238)));
+        let t1286: S = S::constant(1.0)
+            + S::constant(0.0016666666666666668)
+                * (-(t127 * t1255
+                    + t112
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t112)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t1255
+                            } else {
+                                -t1255
+                            }))) / S::constant(0.0021)
+                    + (t1219 + S::constant(2.0) * (t1233 + t1250)));
+        let t1298: S = -(t177 * t1286
+            + t162
+                * (S::constant(0.00032702)
+                    * (if ::mpc_runtime::Scalar::value(t162)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        t1286
+                    } else {
+                        -t1286
+                    }))) / S::constant(0.0021);
+        let t1304: S = t1280 + S::constant(0.005) * t1286;
+        let t1306: S = t1286 + S::constant(0.005) * t1298;
+        let t1318: S = -(t205 * t1306
+            + t190
+                * (S::constant(0.00032702)
+                    * (if ::mpc_runtime::Scalar::value(t190)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        t1306
+                    } else {
+                        -t1306
+                    }))) / S::constant(0.0021);
+        let t1324: S = t1280 + S::constant(0.005) * t1306;
+        let t1326: S = t1286 + S::constant(0.005) * t1318;
+        let t1338: S = -(t233 * t1326
+            + t218
+                * (S::constant(0.00032702)
+                    * (if ::mpc_runtime::Scalar::value(t218)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        t1326
+                    } else {
+                        -t1326
+                    }))) / S::constant(0.0021);
+        let t1344: S = t1280 + S::constant(0.01) * t1326;
+        let t1346: S = t1286 + S::constant(0.01) * t1338;
+        let t1376: S = t1280
+            + S::constant(0.0016666666666666668)
+                * (t1346 + (t1286 + S::constant(2.0) * (t1306 + t1326)));
+        let t1382: S = t1286
+            + S::constant(0.0016666666666666668)
+                * (-(t261 * t1346
+                    + t246
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t246)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t1346
+                            } else {
+                                -t1346
+                            }))) / S::constant(0.0021)
+                    + (t1298 + S::constant(2.0) * (t1318 + t1338)));
+        let t1394: S = -(t309 * t1382
+            + t294
+                * (S::constant(0.00032702)
+                    * (if ::mpc_runtime::Scalar::value(t294)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        t1382
+                    } else {
+                        -t1382
+                    }))) / S::constant(0.0021);
+        let t1400: S = t1376 + S::constant(0.005) * t1382;
+        let t1402: S = t1382 + S::constant(0.005) * t1394;
+        let t1414: S = -(t337 * t1402
+            + t322
+                * (S::constant(0.00032702)
+                    * (if ::mpc_runtime::Scalar::value(t322)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        t1402
+                    } else {
+                        -t1402
+                    }))) / S::constant(0.0021);
+        let t1420: S = t1376 + S::constant(0.005) * t1402;
+        let t1422: S = t1382 + S::constant(0.005) * t1414;
+        let t1434: S = -(t365 * t1422
+            + t350
+                * (S::constant(0.00032702)
+                    * (if ::mpc_runtime::Scalar::value(t350)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        t1422
+                    } else {
+                        -t1422
+                    }))) / S::constant(0.0021);
+        let t1440: S = t1376 + S::constant(0.01) * t1422;
+        let t1442: S = t1382 + S::constant(0.01) * t1434;
+        let t1472: S = t1376
+            + S::constant(0.0016666666666666668)
+                * (t1442 + (t1382 + S::constant(2.0) * (t1402 + t1422)));
+        let t1478: S = t1382
+            + S::constant(0.0016666666666666668)
+                * (-(t393 * t1442
+                    + t378
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t378)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t1442
+                            } else {
+                                -t1442
+                            }))) / S::constant(0.0021)
+                    + (t1394 + S::constant(2.0) * (t1414 + t1434)));
+        let t1490: S = -(t441 * t1478
+            + t426
+                * (S::constant(0.00032702)
+                    * (if ::mpc_runtime::Scalar::value(t426)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        t1478
+                    } else {
+                        -t1478
+                    }))) / S::constant(0.0021);
+        let t1496: S = t1472 + S::constant(0.005) * t1478;
+        let t1498: S = t1478 + S::constant(0.005) * t1490;
+        let t1510: S = -(t469 * t1498
+            + t454
+                * (S::constant(0.00032702)
+                    * (if ::mpc_runtime::Scalar::value(t454)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        t1498
+                    } else {
+                        -t1498
+                    }))) / S::constant(0.0021);
+        let t1516: S = t1472 + S::constant(0.005) * t1498;
+        let t1518: S = t1478 + S::constant(0.005) * t1510;
+        let t1530: S = -(t497 * t1518
+            + t482
+                * (S::constant(0.00032702)
+                    * (if ::mpc_runtime::Scalar::value(t482)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        t1518
+                    } else {
+                        -t1518
+                    }))) / S::constant(0.0021);
+        let t1536: S = t1472 + S::constant(0.01) * t1518;
+        let t1538: S = t1478 + S::constant(0.01) * t1530;
+        let t1568: S = t1472
+            + S::constant(0.0016666666666666668)
+                * (t1538 + (t1478 + S::constant(2.0) * (t1498 + t1518)));
+        let t1574: S = t1478
+            + S::constant(0.0016666666666666668)
+                * (-(t525 * t1538
+                    + t510
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t510)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t1538
+                            } else {
+                                -t1538
+                            }))) / S::constant(0.0021)
+                    + (t1490 + S::constant(2.0) * (t1510 + t1530)));
+        let t1586: S = -(t573 * t1574
+            + t558
+                * (S::constant(0.00032702)
+                    * (if ::mpc_runtime::Scalar::value(t558)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        t1574
+                    } else {
+                        -t1574
+                    }))) / S::constant(0.0021);
+        let t1592: S = t1568 + S::constant(0.005) * t1574;
+        let t1594: S = t1574 + S::constant(0.005) * t1586;
+        let t1606: S = -(t601 * t1594
+            + t586
+                * (S::constant(0.00032702)
+                    * (if ::mpc_runtime::Scalar::value(t586)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        t1594
+                    } else {
+                        -t1594
+                    }))) / S::constant(0.0021);
+        let t1612: S = t1568 + S::constant(0.005) * t1594;
+        let t1614: S = t1574 + S::constant(0.005) * t1606;
+        let t1626: S = -(t629 * t1614
+            + t614
+                * (S::constant(0.00032702)
+                    * (if ::mpc_runtime::Scalar::value(t614)
+                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                    {
+                        t1614
+                    } else {
+                        -t1614
+                    }))) / S::constant(0.0021);
+        let t1632: S = t1568 + S::constant(0.01) * t1614;
+        let t1634: S = t1574 + S::constant(0.01) * t1626;
+        let t1652: S = S::constant(0.0016666666666666668)
+            * (t110 * (t705 * t1253)
+                + S::constant(2.0)
+                    * (t53 * (S::constant(0.005) * t697) + t81 * (t701 * t1236)))
+            + S::constant(0.0016666666666666668)
+                * (t244 * (t735 * t1344)
+                    + (t156 * (t717 * t1280)
+                        + S::constant(2.0)
+                            * (t188 * (t723 * t1304) + t216 * (t729 * t1324))))
+            + S::constant(0.0016666666666666668)
+                * (t376 * (t767 * t1440)
+                    + (t288 * (t749 * t1376)
+                        + S::constant(2.0)
+                            * (t320 * (t755 * t1400) + t348 * (t761 * t1420))))
+            + S::constant(0.0016666666666666668)
+                * (t508 * (t799 * t1536)
+                    + (t420 * (t781 * t1472)
+                        + S::constant(2.0)
+                            * (t452 * (t787 * t1496) + t480 * (t793 * t1516))))
+            + S::constant(0.0016666666666666668)
+                * (t640 * (t831 * t1632)
+                    + (t552 * (t813 * t1568)
+                        + S::constant(2.0)
+                            * (t584 * (t819 * t1592) + t612 * (t825 * t1612))));
+        let t1658: S = S::constant(0.0016666666666666668)
+            * (t110 * (t113 * t1253)
+                + S::constant(2.0)
+                    * (t53 * (S::constant(0.005) * t56) + t81 * (t84 * t1236)))
+            + S::constant(0.0016666666666666668)
+                * (t244 * (t247 * t1344)
+                    + (t156 * (t163 * t1280)
+                        + S::constant(2.0)
+                            * (t188 * (t191 * t1304) + t216 * (t219 * t1324))))
+            + S::constant(0.0016666666666666668)
+                * (t376 * (t379 * t1440)
+                    + (t288 * (t295 * t1376)
+                        + S::constant(2.0)
+                            * (t320 * (t323 * t1400) + t348 * (t351 * t1420))))
+            + S::constant(0.0016666666666666668)
+                * (t508 * (t511 * t1536)
+                    + (t420 * (t427 * t1472)
+                        + S::constant(2.0)
+                            * (t452 * (t455 * t1496) + t480 * (t483 * t1516))))
+            + S::constant(0.0016666666666666668)
+                * (t640 * (t643 * t1632)
+                    + (t552 * (t559 * t1568)
+                        + S::constant(2.0)
+                            * (t584 * (t587 * t1592) + t612 * (t615 * t1612))));
+        let t1664: S = t1568
+            + S::constant(0.0016666666666666668)
+                * (t1634 + (t1574 + S::constant(2.0) * (t1594 + t1614)));
+        let t1670: S = t1574
+            + S::constant(0.0016666666666666668)
+                * (-(t657 * t1634
+                    + t642
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t642)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t1634
+                            } else {
+                                -t1634
+                            }))) / S::constant(0.0021)
+                    + (t1586 + S::constant(2.0) * (t1606 + t1626)));
+        let t1676: S = t56 * S::constant(0.011870845204178538);
+        let t1677: S = t59 * S::constant(0.011870845204178538);
+        let t1685: S = (S::constant(1.0)
+            - (t64 * S::constant(0.011870845204178538)
+                + t53
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t53)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            S::constant(0.011870845204178538)
+                        } else {
+                            S::constant(-0.011870845204178538)
+                        })))) / S::constant(0.4212);
+        let t1693: S = (S::constant(-0.1)
+            - (t70 * S::constant(-0.23809523809523814)
+                + t55
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t55)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            S::constant(-0.23809523809523814)
+                        } else {
+                            S::constant(0.23809523809523814)
+                        })))) / S::constant(0.0021);
+        let t1698: S = S::constant(0.005) * t1685;
+        let t1699: S = S::constant(0.005) * t1693;
         let t1701: S = t84 * t1698;
-        let t1702: S = t81 * t1700;
-        let t1703: S = t1701 + t1702;
-        let t1704: S = t84
-            * <S as ::mpc_runtime::Scalar>::constant(-0.0011904761904761908);
         let t1705: S = t87 * t1698;
-        let t1706: S = t81 * t1704;
-        let t1707: S = t1705 + t1706;
-        let t1708: S = -t1698;
-        let t1709: S = if ::mpc_runtime::Scalar::value(t81)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1698
-        } else {
-            t1708
-        };
-        let t1710: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1709;
-        let t1711: S = t92 * t1698;
-        let t1712: S = t81 * t1710;
-        let t1713: S = t1711 + t1712;
-        let t1714: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1713;
-        let t1715: S = t1714 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1716: S = -t1699;
-        let t1717: S = if ::mpc_runtime::Scalar::value(t83)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1699
-        } else {
-            t1716
-        };
-        let t1718: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1717;
-        let t1719: S = t98 * t1699;
-        let t1720: S = t83 * t1718;
-        let t1721: S = t1719 + t1720;
-        let t1722: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1721;
-        let t1723: S = t1722 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1727: S = t1693 * <S as ::mpc_runtime::Scalar>::constant(0.00005);
-        let t1728: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1715;
-        let t1729: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1723;
-        let t1730: S = t705 * t1727;
+        let t1715: S = (S::constant(1.0)
+            - (t92 * t1698
+                + t81
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t81)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1698
+                        } else {
+                            -t1698
+                        })))) / S::constant(0.4212);
+        let t1723: S = (S::constant(-0.1)
+            - (t98 * t1699
+                + t83
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t83)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1699
+                        } else {
+                            -t1699
+                        })))) / S::constant(0.0021);
+        let t1727: S = t1693 * S::constant(0.00005);
+        let t1728: S = S::constant(0.01) * t1715;
+        let t1729: S = S::constant(0.01) * t1723;
         let t1731: S = t113 * t1728;
-        let t1732: S = t110 * t1730;
-        let t1733: S = t1731 + t1732;
-        let t1734: S = t113 * t1727;
         let t1735: S = t116 * t1728;
-        let t1736: S = t110 * t1734;
-        let t1737: S = t1735 + t1736;
-        let t1738: S = -t1728;
-        let t1739: S = if ::mpc_runtime::Scalar::value(t110)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1728
-        } else {
-            t1738
-        };
-        let t1740: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1739;
-        let t1741: S = t121 * t1728;
-        let t1742: S = t110 * t1740;
-        let t1743: S = t1741 + t1742;
-        let t1744: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1743;
-        let t1745: S = t1744 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1746: S = -t1729;
-        let t1747: S = if ::mpc_runtime::Scalar::value(t112)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1729
-        } else {
-            t1746
-        };
-        let t1748: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1747;
-        let t1749: S = t127 * t1729;
-        let t1750: S = t112 * t1748;
-        let t1751: S = t1749 + t1750;
-        let t1752: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1751;
-        let t1753: S = t1752 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1754: S = t1676 + t1703;
-        let t1755: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1754;
-        let t1756: S = t1733 + t1755;
-        let t1757: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1756;
-        let t1758: S = t1677 + t1707;
-        let t1759: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1758;
-        let t1760: S = t1737 + t1759;
-        let t1761: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1760;
-        let t1762: S = <S as ::mpc_runtime::Scalar>::constant(-0.23809523809523814)
-            + t1699;
-        let t1763: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1762;
-        let t1764: S = t1729 + t1763;
-        let t1765: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1764;
-        let t1766: S = t1685 + t1715;
-        let t1767: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1766;
-        let t1768: S = <S as ::mpc_runtime::Scalar>::constant(2.3741690408357075)
-            + t1767;
-        let t1769: S = t1745 + t1768;
-        let t1770: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1769;
-        let t1771: S = t1693 + t1723;
-        let t1772: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1771;
-        let t1773: S = <S as ::mpc_runtime::Scalar>::constant(-47.61904761904763)
-            + t1772;
-        let t1774: S = t1753 + t1773;
-        let t1775: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1774;
-        let t1776: S = t717 * t1765;
+        let t1765: S = S::constant(0.0016666666666666668)
+            * (t1729 + S::constant(2.0) * (S::constant(-0.23809523809523814) + t1699));
+        let t1770: S = S::constant(0.0016666666666666668)
+            * ((S::constant(1.0)
+                - (t121 * t1728
+                    + t110
+                        * (S::constant(4.8276)
+                            * (if ::mpc_runtime::Scalar::value(t110)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t1728
+                            } else {
+                                -t1728
+                            })))) / S::constant(0.4212)
+                + (S::constant(2.3741690408357075)
+                    + S::constant(2.0) * (t1685 + t1715)));
+        let t1774: S = (S::constant(-0.1)
+            - (t127 * t1729
+                + t112
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t112)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1729
+                        } else {
+                            -t1729
+                        })))) / S::constant(0.0021)
+            + (S::constant(-47.61904761904763) + S::constant(2.0) * (t1693 + t1723));
+        let t1775: S = S::constant(0.0016666666666666668) * t1774;
         let t1777: S = t163 * t1770;
-        let t1778: S = t156 * t1776;
-        let t1779: S = t1777 + t1778;
-        let t1780: S = t163 * t1765;
         let t1781: S = t166 * t1770;
-        let t1782: S = t156 * t1780;
-        let t1783: S = t1781 + t1782;
-        let t1784: S = -t1770;
-        let t1785: S = if ::mpc_runtime::Scalar::value(t156)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1770
-        } else {
-            t1784
-        };
-        let t1786: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1785;
-        let t1787: S = t171 * t1770;
-        let t1788: S = t156 * t1786;
-        let t1789: S = t1787 + t1788;
-        let t1790: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1789;
-        let t1791: S = t1790 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1792: S = -t1775;
-        let t1793: S = if ::mpc_runtime::Scalar::value(t162)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1775
-        } else {
-            t1792
-        };
-        let t1794: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1793;
-        let t1795: S = t177 * t1775;
-        let t1796: S = t162 * t1794;
-        let t1797: S = t1795 + t1796;
-        let t1798: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1797;
-        let t1799: S = t1798 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1805: S = t1774
-            * <S as ::mpc_runtime::Scalar>::constant(0.000008333333333333334);
-        let t1806: S = t1765 + t1805;
-        let t1807: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1791;
-        let t1808: S = t1770 + t1807;
-        let t1809: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1799;
-        let t1810: S = t1775 + t1809;
-        let t1811: S = t723 * t1806;
+        let t1791: S = (S::constant(1.0)
+            - (t171 * t1770
+                + t156
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t156)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1770
+                        } else {
+                            -t1770
+                        })))) / S::constant(0.4212);
+        let t1799: S = (S::constant(-0.1)
+            - (t177 * t1775
+                + t162
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t162)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1775
+                        } else {
+                            -t1775
+                        })))) / S::constant(0.0021);
+        let t1806: S = t1765 + t1774 * S::constant(0.000008333333333333334);
+        let t1808: S = t1770 + S::constant(0.005) * t1791;
+        let t1810: S = t1775 + S::constant(0.005) * t1799;
         let t1812: S = t191 * t1808;
-        let t1813: S = t188 * t1811;
-        let t1814: S = t1812 + t1813;
-        let t1815: S = t191 * t1806;
         let t1816: S = t194 * t1808;
-        let t1817: S = t188 * t1815;
-        let t1818: S = t1816 + t1817;
-        let t1819: S = -t1808;
-        let t1820: S = if ::mpc_runtime::Scalar::value(t188)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1808
-        } else {
-            t1819
-        };
-        let t1821: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1820;
-        let t1822: S = t199 * t1808;
-        let t1823: S = t188 * t1821;
-        let t1824: S = t1822 + t1823;
-        let t1825: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1824;
-        let t1826: S = t1825 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1827: S = -t1810;
-        let t1828: S = if ::mpc_runtime::Scalar::value(t190)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1810
-        } else {
-            t1827
-        };
-        let t1829: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1828;
-        let t1830: S = t205 * t1810;
-        let t1831: S = t190 * t1829;
-        let t1832: S = t1830 + t1831;
-        let t1833: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1832;
-        let t1834: S = t1833 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1839: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1810;
-        let t1840: S = t1765 + t1839;
-        let t1841: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1826;
-        let t1842: S = t1770 + t1841;
-        let t1843: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1834;
-        let t1844: S = t1775 + t1843;
-        let t1845: S = t729 * t1840;
+        let t1826: S = (S::constant(1.0)
+            - (t199 * t1808
+                + t188
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t188)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1808
+                        } else {
+                            -t1808
+                        })))) / S::constant(0.4212);
+        let t1834: S = (S::constant(-0.1)
+            - (t205 * t1810
+                + t190
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t190)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1810
+                        } else {
+                            -t1810
+                        })))) / S::constant(0.0021);
+        let t1840: S = t1765 + S::constant(0.005) * t1810;
+        let t1842: S = t1770 + S::constant(0.005) * t1826;
+        let t1844: S = t1775 + S::constant(0.005) * t1834;
         let t1846: S = t219 * t1842;
-        let t1847: S = t216 * t1845;
-        let t1848: S = t1846 + t1847;
-        let t1849: S = t219 * t1840;
         let t1850: S = t222 * t1842;
-        let t1851: S = t216 * t1849;
-        let t1852: S = t1850 + t1851;
-        let t1853: S = -t1842;
-        let t1854: S = if ::mpc_runtime::Scalar::value(t216)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1842
-        } else {
-            t1853
-        };
-        let t1855: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1854;
-        let t1856: S = t227 * t1842;
-        let t1857: S = t216 * t1855;
-        let t1858: S = t1856 + t1857;
-        let t1859: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1858;
-        let t1860: S = t1859 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1861: S = -t1844;
-        let t1862: S = if ::mpc_runtime::Scalar::value(t218)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1844
-        } else {
-            t1861
-        };
-        let t1863: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1862;
-        let t1864: S = t233 * t1844;
-        let t1865: S = t218 * t1863;
-        let t1866: S = t1864 + t1865;
-        let t1867: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1866;
-        let t1868: S = t1867 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1873: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1844;
-        let t1874: S = t1765 + t1873;
-        let t1875: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1860;
-        let t1876: S = t1770 + t1875;
-        let t1877: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t1868;
-        let t1878: S = t1775 + t1877;
-        let t1879: S = t735 * t1874;
+        let t1860: S = (S::constant(1.0)
+            - (t227 * t1842
+                + t216
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t216)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1842
+                        } else {
+                            -t1842
+                        })))) / S::constant(0.4212);
+        let t1868: S = (S::constant(-0.1)
+            - (t233 * t1844
+                + t218
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t218)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1844
+                        } else {
+                            -t1844
+                        })))) / S::constant(0.0021);
+        let t1874: S = t1765 + S::constant(0.01) * t1844;
+        let t1876: S = t1770 + S::constant(0.01) * t1860;
+        let t1878: S = t1775 + S::constant(0.01) * t1868;
         let t1880: S = t247 * t1876;
-        let t1881: S = t244 * t1879;
-        let t1882: S = t1880 + t1881;
-        let t1883: S = t247 * t1874;
         let t1884: S = t250 * t1876;
-        let t1885: S = t244 * t1883;
-        let t1886: S = t1884 + t1885;
-        let t1887: S = -t1876;
-        let t1888: S = if ::mpc_runtime::Scalar::value(t244)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1876
-        } else {
-            t1887
-        };
-        let t1889: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1888;
-        let t1890: S = t255 * t1876;
-        let t1891: S = t244 * t1889;
-        let t1892: S = t1890 + t1891;
-        let t1893: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1892;
-        let t1894: S = t1893 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1895: S = -t1878;
-        let t1896: S = if ::mpc_runtime::Scalar::value(t246)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1878
-        } else {
-            t1895
-        };
-        let t1897: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1896;
-        let t1898: S = t261 * t1878;
-        let t1899: S = t246 * t1897;
-        let t1900: S = t1898 + t1899;
-        let t1901: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1900;
-        let t1902: S = t1901 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1903: S = t1814 + t1848;
-        let t1904: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1903;
-        let t1905: S = t1779 + t1904;
-        let t1906: S = t1882 + t1905;
-        let t1907: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1906;
-        let t1908: S = t1757 + t1907;
-        let t1909: S = t1818 + t1852;
-        let t1910: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1909;
-        let t1911: S = t1783 + t1910;
-        let t1912: S = t1886 + t1911;
-        let t1913: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1912;
-        let t1914: S = t1761 + t1913;
-        let t1915: S = t1810 + t1844;
-        let t1916: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1915;
-        let t1917: S = t1775 + t1916;
-        let t1918: S = t1878 + t1917;
-        let t1919: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1918;
-        let t1920: S = t1765 + t1919;
-        let t1921: S = t1826 + t1860;
-        let t1922: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1921;
-        let t1923: S = t1791 + t1922;
-        let t1924: S = t1894 + t1923;
-        let t1925: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1924;
-        let t1926: S = t1770 + t1925;
-        let t1927: S = t1834 + t1868;
-        let t1928: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1927;
-        let t1929: S = t1799 + t1928;
-        let t1930: S = t1902 + t1929;
-        let t1931: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t1930;
-        let t1932: S = t1775 + t1931;
-        let t1933: S = t749 * t1920;
+        let t1920: S = t1765
+            + S::constant(0.0016666666666666668)
+                * (t1878 + (t1775 + S::constant(2.0) * (t1810 + t1844)));
+        let t1926: S = t1770
+            + S::constant(0.0016666666666666668)
+                * ((S::constant(1.0)
+                    - (t255 * t1876
+                        + t244
+                            * (S::constant(4.8276)
+                                * (if ::mpc_runtime::Scalar::value(t244)
+                                    >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                {
+                                    t1876
+                                } else {
+                                    -t1876
+                                })))) / S::constant(0.4212)
+                    + (t1791 + S::constant(2.0) * (t1826 + t1860)));
+        let t1932: S = t1775
+            + S::constant(0.0016666666666666668)
+                * ((S::constant(-0.1)
+                    - (t261 * t1878
+                        + t246
+                            * (S::constant(0.00032702)
+                                * (if ::mpc_runtime::Scalar::value(t246)
+                                    >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                {
+                                    t1878
+                                } else {
+                                    -t1878
+                                })))) / S::constant(0.0021)
+                    + (t1799 + S::constant(2.0) * (t1834 + t1868)));
         let t1934: S = t295 * t1926;
-        let t1935: S = t288 * t1933;
-        let t1936: S = t1934 + t1935;
-        let t1937: S = t295 * t1920;
         let t1938: S = t298 * t1926;
-        let t1939: S = t288 * t1937;
-        let t1940: S = t1938 + t1939;
-        let t1941: S = -t1926;
-        let t1942: S = if ::mpc_runtime::Scalar::value(t288)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1926
-        } else {
-            t1941
-        };
-        let t1943: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1942;
-        let t1944: S = t303 * t1926;
-        let t1945: S = t288 * t1943;
-        let t1946: S = t1944 + t1945;
-        let t1947: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1946;
-        let t1948: S = t1947 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1949: S = -t1932;
-        let t1950: S = if ::mpc_runtime::Scalar::value(t294)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1932
-        } else {
-            t1949
-        };
-        let t1951: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1950;
-        let t1952: S = t309 * t1932;
-        let t1953: S = t294 * t1951;
-        let t1954: S = t1952 + t1953;
-        let t1955: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1954;
-        let t1956: S = t1955 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1961: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1932;
-        let t1962: S = t1920 + t1961;
-        let t1963: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1948;
-        let t1964: S = t1926 + t1963;
-        let t1965: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1956;
-        let t1966: S = t1932 + t1965;
-        let t1967: S = t755 * t1962;
+        let t1948: S = (S::constant(1.0)
+            - (t303 * t1926
+                + t288
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t288)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1926
+                        } else {
+                            -t1926
+                        })))) / S::constant(0.4212);
+        let t1956: S = (S::constant(-0.1)
+            - (t309 * t1932
+                + t294
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t294)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1932
+                        } else {
+                            -t1932
+                        })))) / S::constant(0.0021);
+        let t1962: S = t1920 + S::constant(0.005) * t1932;
+        let t1964: S = t1926 + S::constant(0.005) * t1948;
+        let t1966: S = t1932 + S::constant(0.005) * t1956;
         let t1968: S = t323 * t1964;
-        let t1969: S = t320 * t1967;
-        let t1970: S = t1968 + t1969;
-        let t1971: S = t323 * t1962;
         let t1972: S = t326 * t1964;
-        let t1973: S = t320 * t1971;
-        let t1974: S = t1972 + t1973;
-        let t1975: S = -t1964;
-        let t1976: S = if ::mpc_runtime::Scalar::value(t320)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1964
-        } else {
-            t1975
-        };
-        let t1977: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t1976;
-        let t1978: S = t331 * t1964;
-        let t1979: S = t320 * t1977;
-        let t1980: S = t1978 + t1979;
-        let t1981: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t1980;
-        let t1982: S = t1981 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t1983: S = -t1966;
-        let t1984: S = if ::mpc_runtime::Scalar::value(t322)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1966
-        } else {
-            t1983
-        };
-        let t1985: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t1984;
-        let t1986: S = t337 * t1966;
-        let t1987: S = t322 * t1985;
-        let t1988: S = t1986 + t1987;
-        let t1989: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t1988;
-        let t1990: S = t1989 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t1995: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1966;
-        let t1996: S = t1920 + t1995;
-        let t1997: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1982;
-        let t1998: S = t1926 + t1997;
-        let t1999: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t1990;
-        let t2000: S = t1932 + t1999;
-        let t2001: S = t761 * t1996;
+        let t1982: S = (S::constant(1.0)
+            - (t331 * t1964
+                + t320
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t320)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1964
+                        } else {
+                            -t1964
+                        })))) / S::constant(0.4212);
+        let t1990: S = (S::constant(-0.1)
+            - (t337 * t1966
+                + t322
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t322)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1966
+                        } else {
+                            -t1966
+                        })))) / S::constant(0.0021);
+        let t1996: S = t1920 + S::constant(0.005) * t1966;
+        let t1998: S = t1926 + S::constant(0.005) * t1982;
+        let t2000: S = t1932 + S::constant(0.005) * t1990;
         let t2002: S = t351 * t1998;
-        let t2003: S = t348 * t2001;
-        let t2004: S = t2002 + t2003;
-        let t2005: S = t351 * t1996;
         let t2006: S = t354 * t1998;
-        let t2007: S = t348 * t2005;
-        let t2008: S = t2006 + t2007;
-        let t2009: S = -t1998;
-        let t2010: S = if ::mpc_runtime::Scalar::value(t348)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t1998
-        } else {
-            t2009
-        };
-        let t2011: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2010;
-        let t2012: S = t359 * t1998;
-        let t2013: S = t348 * t2011;
-        let t2014: S = t2012 + t2013;
-        let t2015: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2014;
-        let t2016: S = t2015 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2017: S = -t2000;
-        let t2018: S = if ::mpc_runtime::Scalar::value(t350)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2000
-        } else {
-            t2017
-        };
-        let t2019: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2018;
-        let t2020: S = t365 * t2000;
-        let t2021: S = t350 * t2019;
-        let t2022: S = t2020 + t2021;
-        let t2023: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2022;
-        let t2024: S = t2023 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2029: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2000;
-        let t2030: S = t1920 + t2029;
-        let t2031: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2016;
-        let t2032: S = t1926 + t2031;
-        let t2033: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2024;
-        let t2034: S = t1932 + t2033;
-        let t2035: S = t767 * t2030;
+        let t2016: S = (S::constant(1.0)
+            - (t359 * t1998
+                + t348
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t348)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1998
+                        } else {
+                            -t1998
+                        })))) / S::constant(0.4212);
+        let t2024: S = (S::constant(-0.1)
+            - (t365 * t2000
+                + t350
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t350)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t2000
+                        } else {
+                            -t2000
+                        })))) / S::constant(0.0021);
+        let t2030: S = t1920 + S::constant(0.01) * t2000;
+        let t2032: S = t1926 + S::constant(0.01) * t2016;
+        let t2034: S = t1932 + S::constant(0.01) * t2024;
         let t2036: S = t379 * t2032;
-        let t2037: S = t376 * t2035;
-        let t2038: S = t2036 + t2037;
-        let t2039: S = t379 * t2030;
         let t2040: S = t382 * t2032;
-        let t2041: S = t376 * t2039;
-        let t2042: S = t2040 + t2041;
-        let t2043: S = -t2032;
-        let t2044: S = if ::mpc_runtime::Scalar::value(t376)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2032
-        } else {
-            t2043
-        };
-        let t2045: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2044;
-        let t2046: S = t387 * t2032;
-        let t2047: S = t376 * t2045;
-        let t2048: S = t2046 + t2047;
-        let t2049: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2048;
-        let t2050: S = t2049 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2051: S = -t2034;
-        let t2052: S = if ::mpc_runtime::Scalar::value(t378)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2034
-        } else {
-            t2051
-        };
-        let t2053: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2052;
-        let t2054: S = t393 * t2034;
-        let t2055: S = t378 * t2053;
-        let t2056: S = t2054 + t2055;
-        let t2057: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2056;
-        let t2058: S = t2057 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2059: S = t1970 + t2004;
-        let t2060: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2059;
-        let t2061: S = t1936 + t2060;
-        let t2062: S = t2038 + t2061;
-        let t2063: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2062;
-        let t2064: S = t1908 + t2063;
-        let t2065: S = t1974 + t2008;
-        let t2066: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2065;
-        let t2067: S = t1940 + t2066;
-        let t2068: S = t2042 + t2067;
-        let t2069: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2068;
-        let t2070: S = t1914 + t2069;
-        let t2071: S = t1966 + t2000;
-        let t2072: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2071;
-        let t2073: S = t1932 + t2072;
-        let t2074: S = t2034 + t2073;
-        let t2075: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2074;
-        let t2076: S = t1920 + t2075;
-        let t2077: S = t1982 + t2016;
-        let t2078: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2077;
-        let t2079: S = t1948 + t2078;
-        let t2080: S = t2050 + t2079;
-        let t2081: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2080;
-        let t2082: S = t1926 + t2081;
-        let t2083: S = t1990 + t2024;
-        let t2084: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2083;
-        let t2085: S = t1956 + t2084;
-        let t2086: S = t2058 + t2085;
-        let t2087: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2086;
-        let t2088: S = t1932 + t2087;
-        let t2089: S = t781 * t2076;
+        let t2076: S = t1920
+            + S::constant(0.0016666666666666668)
+                * (t2034 + (t1932 + S::constant(2.0) * (t1966 + t2000)));
+        let t2082: S = t1926
+            + S::constant(0.0016666666666666668)
+                * ((S::constant(1.0)
+                    - (t387 * t2032
+                        + t376
+                            * (S::constant(4.8276)
+                                * (if ::mpc_runtime::Scalar::value(t376)
+                                    >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                {
+                                    t2032
+                                } else {
+                                    -t2032
+                                })))) / S::constant(0.4212)
+                    + (t1948 + S::constant(2.0) * (t1982 + t2016)));
+        let t2088: S = t1932
+            + S::constant(0.0016666666666666668)
+                * ((S::constant(-0.1)
+                    - (t393 * t2034
+                        + t378
+                            * (S::constant(0.00032702)
+                                * (if ::mpc_runtime::Scalar::value(t378)
+                                    >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                {
+                                    t2034
+                                } else {
+                                    -t2034
+                                })))) / S::constant(0.0021)
+                    + (t1956 + S::constant(2.0) * (t1990 + t2024)));
         let t2090: S = t427 * t2082;
-        let t2091: S = t420 * t2089;
-        let t2092: S = t2090 + t2091;
-        let t2093: S = t427 * t2076;
         let t2094: S = t430 * t2082;
-        let t2095: S = t420 * t2093;
-        let t2096: S = t2094 + t2095;
-        let t2097: S = -t2082;
-        let t2098: S = if ::mpc_runtime::Scalar::value(t420)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2082
-        } else {
-            t2097
-        };
-        let t2099: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2098;
-        let t2100: S = t435 * t2082;
-        let t2101: S = t420 * t2099;
-        let t2102: S = t2100 + t2101;
-        let t2103: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2102;
-        let t2104: S = t2103 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2105: S = -t2088;
-        let t2106: S = if ::mpc_runtime::Scalar::value(t426)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2088
-        } else {
-            t2105
-        };
-        let t2107: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2106;
-        let t2108: S = t441 * t2088;
-        let t2109: S = t426 * t2107;
-        let t2110: S = t2108 + t2109;
-        let t2111: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2110;
-        let t2112: S = t2111 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2117: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2088;
-        let t2118: S = t2076 + t2117;
-        let t2119: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2104;
-        let t2120: S = t2082 + t2119;
-        let t2121: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2112;
-        let t2122: S = t2088 + t2121;
-        let t2123: S = t787 * t2118;
+        let t2104: S = (S::constant(1.0)
+            - (t435 * t2082
+                + t420
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t420)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t2082
+                        } else {
+                            -t2082
+                        })))) / S::constant(0.4212);
+        let t2112: S = (S::constant(-0.1)
+            - (t441 * t2088
+                + t426
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t426)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t2088
+                        } else {
+                            -t2088
+                        })))) / S::constant(0.0021);
+        let t2118: S = t2076 + S::constant(0.005) * t2088;
+        let t2120: S = t2082 + S::constant(0.005) * t2104;
+        let t2122: S = t2088 + S::constant(0.005) * t2112;
         let t2124: S = t455 * t2120;
-        let t2125: S = t452 * t2123;
-        let t2126: S = t2124 + t2125;
-        let t2127: S = t455 * t2118;
         let t2128: S = t458 * t2120;
-        let t2129: S = t452 * t2127;
-        let t2130: S = t2128 + t2129;
-        let t2131: S = -t2120;
-        let t2132: S = if ::mpc_runtime::Scalar::value(t452)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2120
-        } else {
-            t2131
-        };
-        let t2133: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2132;
-        let t2134: S = t463 * t2120;
-        let t2135: S = t452 * t2133;
-        let t2136: S = t2134 + t2135;
-        let t2137: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2136;
-        let t2138: S = t2137 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2139: S = -t2122;
-        let t2140: S = if ::mpc_runtime::Scalar::value(t454)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2122
-        } else {
-            t2139
-        };
-        let t2141: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2140;
-        let t2142: S = t469 * t2122;
-        let t2143: S = t454 * t2141;
-        let t2144: S = t2142 + t2143;
-        let t2145: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2144;
-        let t2146: S = t2145 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2151: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2122;
-        let t2152: S = t2076 + t2151;
-        let t2153: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2138;
-        let t2154: S = t2082 + t2153;
-        let t2155: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2146;
-        let t2156: S = t2088 + t2155;
-        let t2157: S = t793 * t2152;
+        let t2138: S = (S::constant(1.0)
+            - (t463 * t2120
+                + t452
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t452)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t2120
+                        } else {
+                            -t2120
+                        })))) / S::constant(0.4212);
+        let t2146: S = (S::constant(-0.1)
+            - (t469 * t2122
+                + t454
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t454)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t2122
+                        } else {
+                            -t2122
+                        })))) / S::constant(0.0021);
+        let t2152: S = t2076 + S::constant(0.005) * t2122;
+        let t2154: S = t2082 + S::constant(0.005) * t2138;
+        let t2156: S = t2088 + S::constant(0.005) * t2146;
         let t2158: S = t483 * t2154;
-        let t2159: S = t480 * t2157;
-        let t2160: S = t2158 + t2159;
-        let t2161: S = t483 * t2152;
         let t2162: S = t486 * t2154;
-        let t2163: S = t480 * t2161;
-        let t2164: S = t2162 + t2163;
-        let t2165: S = -t2154;
-        let t2166: S = if ::mpc_runtime::Scalar::value(t480)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2154
-        } else {
-            t2165
-        };
-        let t2167: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2166;
-        let t2168: S = t491 * t2154;
-        let t2169: S = t480 * t2167;
-        let t2170: S = t2168 + t2169;
-        let t2171: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2170;
-        let t2172: S = t2171 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2173: S = -t2156;
-        let t2174: S = if ::mpc_runtime::Scalar::value(t482)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2156
-        } else {
-            t2173
-        };
-        let t2175: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2174;
-        let t2176: S = t497 * t2156;
-        let t2177: S = t482 * t2175;
-        let t2178: S = t2176 + t2177;
-        let t2179: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2178;
-        let t2180: S = t2179 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2185: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2156;
-        let t2186: S = t2076 + t2185;
-        let t2187: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2172;
-        let t2188: S = t2082 + t2187;
-        let t2189: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2180;
-        let t2190: S = t2088 + t2189;
-        let t2191: S = t799 * t2186;
+        let t2172: S = (S::constant(1.0)
+            - (t491 * t2154
+                + t480
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t480)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t2154
+                        } else {
+                            -t2154
+                        })))) / S::constant(0.4212);
+        let t2180: S = (S::constant(-0.1)
+            - (t497 * t2156
+                + t482
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t482)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t2156
+                        } else {
+                            -t2156
+                        })))) / S::constant(0.0021);
+        let t2186: S = t2076 + S::constant(0.01) * t2156;
+        let t2188: S = t2082 + S::constant(0.01) * t2172;
+        let t2190: S = t2088 + S::constant(0.01) * t2180;
         let t2192: S = t511 * t2188;
-        let t2193: S = t508 * t2191;
-        let t2194: S = t2192 + t2193;
-        let t2195: S = t511 * t2186;
         let t2196: S = t514 * t2188;
-        let t2197: S = t508 * t2195;
-        let t2198: S = t2196 + t2197;
-        let t2199: S = -t2188;
-        let t2200: S = if ::mpc_runtime::Scalar::value(t508)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2188
-        } else {
-            t2199
-        };
-        let t2201: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2200;
-        let t2202: S = t519 * t2188;
-        let t2203: S = t508 * t2201;
-        let t2204: S = t2202 + t2203;
-        let t2205: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2204;
-        let t2206: S = t2205 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2207: S = -t2190;
-        let t2208: S = if ::mpc_runtime::Scalar::value(t510)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2190
-        } else {
-            t2207
-        };
-        let t2209: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2208;
-        let t2210: S = t525 * t2190;
-        let t2211: S = t510 * t2209;
-        let t2212: S = t2210 + t2211;
-        let t2213: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2212;
-        let t2214: S = t2213 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2215: S = t2126 + t2160;
-        let t2216: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2215;
-        let t2217: S = t2092 + t2216;
-        let t2218: S = t2194 + t2217;
-        let t2219: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2218;
-        let t2220: S = t2064 + t2219;
-        let t2221: S = t2130 + t2164;
-        let t2222: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2221;
-        let t2223: S = t2096 + t2222;
-        let t2224: S = t2198 + t2223;
-        let t2225: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2224;
-        let t2226: S = t2070 + t2225;
-        let t2227: S = t2122 + t2156;
-        let t2228: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2227;
-        let t2229: S = t2088 + t2228;
-        let t2230: S = t2190 + t2229;
-        let t2231: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2230;
-        let t2232: S = t2076 + t2231;
-        let t2233: S = t2138 + t2172;
-        let t2234: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2233;
-        let t2235: S = t2104 + t2234;
-        let t2236: S = t2206 + t2235;
-        let t2237: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2236;
-        let t2238: S = t2082 + t2237;
-        let t2239: S = t2146 + t2180;
-        let t2240: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2239;
-        let t2241: S = t2112 + t2240;
-        let t2242: S = t2214 + t2241;
-        let t2243: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2242;
-        let t2244: S = t2088 + t2243;
-        let t2245: S = t813 * t2232;
+        let t2232: S = t2076
+            + S::constant(0.0016666666666666668)
+                * (t2190 + (t2088 + S::constant(2.0) * (t2122 + t2156)));
+        let t2238: S = t2082
+            + S::constant(0.0016666666666666668)
+                * ((S::constant(1.0)
+                    - (t519 * t2188
+                        + t508
+                            * (S::constant(4.8276)
+                                * (if ::mpc_runtime::Scalar::value(t508)
+                                    >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                {
+                                    t2188
+                                } else {
+                                    -t2188
+                                })))) / S::constant(0.4212)
+                    + (t2104 + S::constant(2.0) * (t2138 + t2172)));
+        let t2244: S = t2088
+            + S::constant(0.0016666666666666668)
+                * ((S::constant(-0.1)
+                    - (t525 * t2190
+                        + t510
+                            * (S::constant(0.00032702)
+                                * (if ::mpc_runtime::Scalar::value(t510)
+                                    >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                {
+                                    t2190
+                                } else {
+                                    -t2190
+                                })))) / S::constant(0.0021)
+                    + (t2112 + S::constant(2.0) * (t2146 + t2180)));
         let t2246: S = t559 * t2238;
-        let t2247: S = t552 * t2245;
-        let t2248: S = t2246 + t2247;
-        let t2249: S = t559 * t2232;
         let t2250: S = t562 * t2238;
-        let t2251: S = t552 * t2249;
-        let t2252: S = t2250 + t2251;
-        let t2253: S = -t2238;
-        let t2254: S = if ::mpc_runtime::Scalar::value(t552)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2238
-        } else {
-            t2253
-        };
-        let t2255: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2254;
-        let t2256: S = t567 * t2238;
-        let t2257: S = t552 * t2255;
-        let t2258: S = t2256 + t2257;
-        let t2259: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2258;
-        let t2260: S = t2259 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2261: S = -t2244;
-        let t2262: S = if ::mpc_runtime::Scalar::value(t558)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2244
-        } else {
-            t2261
-        };
-        let t2263: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2262;
-        let t2264: S = t573 * t2244;
-        let t2265: S = t558 * t2263;
-        let t2266: S = t2264 + t2265;
-        let t2267: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2266;
-        let t2268: S = t2267 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2273: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2244;
-        let t2274: S = t2232 + t2273;
-        let t2275: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2260;
-        let t2276: S = t2238 + t2275;
-        let t2277: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2268;
-        let t2278: S = t2244 + t2277;
-        let t2279: S = t819 * t2274;
+        let t2260: S = (S::constant(1.0)
+            - (t567 * t2238
+                + t552
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t552)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t2238
+                        } else {
+                            -t2238
+                        })))) / S::constant(0.4212);
+        let t2268: S = (S::constant(-0.1)
+            - (t573 * t2244
+                + t558
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t558)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t2244
+                        } else {
+                            -t2244
+                        })))) / S::constant(0.0021);
+        let t2274: S = t2232 + S::constant(0.005) * t2244;
+        let t2276: S = t2238 + S::constant(0.005) * t2260;
+        let t2278: S = t2244 + S::constant(0.005) * t2268;
         let t2280: S = t587 * t2276;
-        let t2281: S = t584 * t2279;
-        let t2282: S = t2280 + t2281;
-        let t2283: S = t587 * t2274;
         let t2284: S = t590 * t2276;
-        let t2285: S = t584 * t2283;
-        let t2286: S = t2284 + t2285;
-        let t2287: S = -t2276;
-        let t2288: S = if ::mpc_runtime::Scalar::value(t584)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2276
-        } else {
-            t2287
-        };
-        let t2289: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2288;
-        let t2290: S = t595 * t2276;
-        let t2291: S = t584 * t2289;
-        let t2292: S = t2290 + t2291;
-        let t2293: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2292;
-        let t2294: S = t2293 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2295: S = -t2278;
-        let t2296: S = if ::mpc_runtime::Scalar::value(t586)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2278
-        } else {
-            t2295
-        };
-        let t2297: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2296;
-        let t2298: S = t601 * t2278;
-        let t2299: S = t586 * t2297;
-        let t2300: S = t2298 + t2299;
-        let t2301: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2300;
-        let t2302: S = t2301 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2307: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2278;
-        let t2308: S = t2232 + t2307;
-        let t2309: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2294;
-        let t2310: S = t2238 + t2309;
-        let t2311: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2302;
-        let t2312: S = t2244 + t2311;
-        let t2313: S = t825 * t2308;
+        let t2294: S = (S::constant(1.0)
+            - (t595 * t2276
+                + t584
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t584)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t2276
+                        } else {
+                            -t2276
+                        })))) / S::constant(0.4212);
+        let t2302: S = (S::constant(-0.1)
+            - (t601 * t2278
+                + t586
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t586)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t2278
+                        } else {
+                            -t2278
+                        })))) / S::constant(0.0021);
+        let t2308: S = t2232 + S::constant(0.005) * t2278;
+        let t2310: S = t2238 + S::constant(0.005) * t2294;
+        let t2312: S = t2244 + S::constant(0.005) * t2302;
         let t2314: S = t615 * t2310;
-        let t2315: S = t612 * t2313;
-        let t2316: S = t2314 + t2315;
-        let t2317: S = t615 * t2308;
         let t2318: S = t618 * t2310;
-        let t2319: S = t612 * t2317;
-        let t2320: S = t2318 + t2319;
-        let t2321: S = -t2310;
-        let t2322: S = if ::mpc_runtime::Scalar::value(t612)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2310
-        } else {
-            t2321
-        };
-        let t2323: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2322;
-        let t2324: S = t623 * t2310;
-        let t2325: S = t612 * t2323;
-        let t2326: S = t2324 + t2325;
-        let t2327: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2326;
-        let t2328: S = t2327 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2329: S = -t2312;
-        let t2330: S = if ::mpc_runtime::Scalar::value(t614)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2312
-        } else {
-            t2329
-        };
-        let t2331: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2330;
-        let t2332: S = t629 * t2312;
-        let t2333: S = t614 * t2331;
-        let t2334: S = t2332 + t2333;
-        let t2335: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2334;
-        let t2336: S = t2335 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2341: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2312;
-        let t2342: S = t2232 + t2341;
-        let t2343: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2328;
-        let t2344: S = t2238 + t2343;
-        let t2345: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2336;
-        let t2346: S = t2244 + t2345;
-        let t2347: S = t831 * t2342;
+        let t2328: S = (S::constant(1.0)
+            - (t623 * t2310
+                + t612
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t612)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t2310
+                        } else {
+                            -t2310
+                        })))) / S::constant(0.4212);
+        let t2336: S = (S::constant(-0.1)
+            - (t629 * t2312
+                + t614
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t614)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t2312
+                        } else {
+                            -t2312
+                        })))) / S::constant(0.0021);
+        let t2342: S = t2232 + S::constant(0.01) * t2312;
+        let t2344: S = t2238 + S::constant(0.01) * t2328;
+        let t2346: S = t2244 + S::constant(0.01) * t2336;
         let t2348: S = t643 * t2344;
-        let t2349: S = t640 * t2347;
-        let t2350: S = t2348 + t2349;
-        let t2351: S = t643 * t2342;
         let t2352: S = t646 * t2344;
-        let t2353: S = t640 * t2351;
-        let t2354: S = t2352 + t2353;
-        let t2355: S = -t2344;
-        let t2356: S = if ::mpc_runtime::Scalar::value(t640)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2344
-        } else {
-            t2355
-        };
-        let t2357: S = <S as ::mpc_runtime::Scalar>::constant(4.8276) * t2356;
-        let t2358: S = t651 * t2344;
-        let t2359: S = t640 * t2357;
-        let t2360: S = t2358 + t2359;
-        let t2361: S = <S as ::mpc_runtime::Scalar>::constant(1.0) - t2360;
-        let t2362: S = t2361 / <S as ::mpc_runtime::Scalar>::constant(0.4212);
-        let t2363: S = -t2346;
-        let t2364: S = if ::mpc_runtime::Scalar::value(t642)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2346
-        } else {
-            t2363
-        };
-        let t2365: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2364;
-        let t2366: S = t657 * t2346;
-        let t2367: S = t642 * t2365;
-        let t2368: S = t2366 + t2367;
-        let t2369: S = <S as ::mpc_runtime::Scalar>::constant(-0.1) - t2368;
-        let t2370: S = t2369 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2371: S = t2282 + t2316;
-        let t2372: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2371;
-        let t2373: S = t2248 + t2372;
-        let t2374: S = t2350 + t2373;
-        let t2375: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2374;
-        let t2376: S = t2220 + t2375;
-        let t2377: S = t2286 + t2320;
-        let t2378: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2377;
-        let t2379: S = t2252 + t2378;
-        let t2380: S = t2354 + t2379;
-        let t2381: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2380;
-        let t2382: S = t2226 + t2381;
-        let t2383: S = t2278 + t2312;
-        let t2384: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2383;
-        let t2385: S = t2244 + t2384;
-        let t2386: S = t2346 + t2385;
-        let t2387: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2386;
-        let t2388: S = t2232 + t2387;
-        let t2389: S = t2294 + t2328;
-        let t2390: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2389;
-        let t2391: S = t2260 + t2390;
-        let t2392: S = t2362 + t2391;
-        let t2393: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2392;
-        let t2394: S = t2238 + t2393;
-        let t2395: S = t2302 + t2336;
-        let t2396: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2395;
-        let t2397: S = t2268 + t2396;
-        let t2398: S = t2370 + t2397;
-        let t2399: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2398;
-        let t2400: S = t2244 + t2399;
-        let t2402: S = if ::mpc_runtime::Scalar::value(t55)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            <S as ::mpc_runtime::Scalar>::constant(0.23809523809523814)
-        } else {
-            <S as ::mpc_runtime::Scalar>::constant(-0.23809523809523814)
-        };
-        let t2403: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2402;
-        let t2404: S = t70 * <S as ::mpc_runtime::Scalar>::constant(0.23809523809523814);
-        let t2405: S = t55 * t2403;
-        let t2406: S = t2404 + t2405;
-        let t2407: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2406;
-        let t2408: S = t2407 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2410: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2408;
-        let t2411: S = t701
-            * <S as ::mpc_runtime::Scalar>::constant(0.0011904761904761908);
-        let t2412: S = t81 * t2411;
-        let t2413: S = t1701 + t2412;
-        let t2414: S = t84
-            * <S as ::mpc_runtime::Scalar>::constant(0.0011904761904761908);
-        let t2415: S = t81 * t2414;
-        let t2416: S = t1705 + t2415;
-        let t2417: S = -t2410;
-        let t2418: S = if ::mpc_runtime::Scalar::value(t83)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2410
-        } else {
-            t2417
-        };
-        let t2419: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2418;
-        let t2420: S = t98 * t2410;
-        let t2421: S = t83 * t2419;
-        let t2422: S = t2420 + t2421;
-        let t2423: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2422;
-        let t2424: S = t2423 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2427: S = <S as ::mpc_runtime::Scalar>::constant(0.00005) * t2408;
-        let t2428: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2424;
-        let t2429: S = t705 * t2427;
-        let t2430: S = t110 * t2429;
-        let t2431: S = t1731 + t2430;
-        let t2432: S = t113 * t2427;
-        let t2433: S = t110 * t2432;
-        let t2434: S = t1735 + t2433;
-        let t2435: S = -t2428;
-        let t2436: S = if ::mpc_runtime::Scalar::value(t112)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2428
-        } else {
-            t2435
-        };
-        let t2437: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2436;
-        let t2438: S = t127 * t2428;
-        let t2439: S = t112 * t2437;
-        let t2440: S = t2438 + t2439;
-        let t2441: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2440;
-        let t2442: S = t2441 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2443: S = t1676 + t2413;
-        let t2444: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2443;
-        let t2445: S = t2431 + t2444;
-        let t2446: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2445;
-        let t2447: S = t1677 + t2416;
-        let t2448: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2447;
-        let t2449: S = t2434 + t2448;
-        let t2450: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2449;
-        let t2451: S = <S as ::mpc_runtime::Scalar>::constant(0.23809523809523814)
-            + t2410;
-        let t2452: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2451;
-        let t2453: S = t2428 + t2452;
-        let t2454: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2453;
-        let t2455: S = t2408 + t2424;
-        let t2456: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2455;
-        let t2457: S = <S as ::mpc_runtime::Scalar>::constant(47.61904761904763) + t2456;
-        let t2458: S = t2442 + t2457;
-        let t2459: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2458;
-        let t2460: S = t717 * t2454;
-        let t2461: S = t156 * t2460;
-        let t2462: S = t1777 + t2461;
-        let t2463: S = t163 * t2454;
-        let t2464: S = t156 * t2463;
-        let t2465: S = t1781 + t2464;
-        let t2466: S = -t2459;
-        let t2467: S = if ::mpc_runtime::Scalar::value(t162)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2459
-        } else {
-            t2466
-        };
-        let t2468: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2467;
-        let t2469: S = t177 * t2459;
-        let t2470: S = t162 * t2468;
-        let t2471: S = t2469 + t2470;
-        let t2472: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2471;
-        let t2473: S = t2472 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2478: S = <S as ::mpc_runtime::Scalar>::constant(0.000008333333333333334)
-            * t2458;
-        let t2479: S = t2454 + t2478;
-        let t2480: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2473;
-        let t2481: S = t2459 + t2480;
-        let t2482: S = t723 * t2479;
-        let t2483: S = t188 * t2482;
-        let t2484: S = t1812 + t2483;
-        let t2485: S = t191 * t2479;
-        let t2486: S = t188 * t2485;
-        let t2487: S = t1816 + t2486;
-        let t2488: S = -t2481;
-        let t2489: S = if ::mpc_runtime::Scalar::value(t190)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2481
-        } else {
-            t2488
-        };
-        let t2490: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2489;
-        let t2491: S = t205 * t2481;
-        let t2492: S = t190 * t2490;
-        let t2493: S = t2491 + t2492;
-        let t2494: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2493;
-        let t2495: S = t2494 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2500: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2481;
-        let t2501: S = t2454 + t2500;
-        let t2502: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2495;
-        let t2503: S = t2459 + t2502;
-        let t2504: S = t729 * t2501;
-        let t2505: S = t216 * t2504;
-        let t2506: S = t1846 + t2505;
-        let t2507: S = t219 * t2501;
-        let t2508: S = t216 * t2507;
-        let t2509: S = t1850 + t2508;
-        let t2510: S = -t2503;
-        let t2511: S = if ::mpc_runtime::Scalar::value(t218)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2503
-        } else {
-            t2510
-        };
-        let t2512: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2511;
-        let t2513: S = t233 * t2503;
-        let t2514: S = t218 * t2512;
-        let t2515: S = t2513 + t2514;
-        let t2516: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2515;
-        let t2517: S = t2516 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2522: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2503;
-        let t2523: S = t2454 + t2522;
-        let t2524: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2517;
-        let t2525: S = t2459 + t2524;
-        let t2526: S = t735 * t2523;
-        let t2527: S = t244 * t2526;
-        let t2528: S = t1880 + t2527;
-        let t2529: S = t247 * t2523;
-        let t2530: S = t244 * t2529;
-        let t2531: S = t1884 + t2530;
-        let t2532: S = -t2525;
-        let t2533: S = if ::mpc_runtime::Scalar::value(t246)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2525
-        } else {
-            t2532
-        };
-        let t2534: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2533;
-        let t2535: S = t261 * t2525;
-        let t2536: S = t246 * t2534;
-        let t2537: S = t2535 + t2536;
-        let t2538: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2537;
-        let t2539: S = t2538 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2540: S = t2484 + t2506;
-        let t2541: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2540;
-        let t2542: S = t2462 + t2541;
-        let t2543: S = t2528 + t2542;
-        let t2544: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2543;
-        let t2545: S = t2446 + t2544;
-        let t2546: S = t2487 + t2509;
-        let t2547: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2546;
-        let t2548: S = t2465 + t2547;
-        let t2549: S = t2531 + t2548;
-        let t2550: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2549;
-        let t2551: S = t2450 + t2550;
-        let t2552: S = t2481 + t2503;
-        let t2553: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2552;
-        let t2554: S = t2459 + t2553;
-        let t2555: S = t2525 + t2554;
-        let t2556: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2555;
-        let t2557: S = t2454 + t2556;
-        let t2558: S = t2495 + t2517;
-        let t2559: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2558;
-        let t2560: S = t2473 + t2559;
-        let t2561: S = t2539 + t2560;
-        let t2562: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2561;
-        let t2563: S = t2459 + t2562;
-        let t2564: S = t749 * t2557;
-        let t2565: S = t288 * t2564;
-        let t2566: S = t1934 + t2565;
-        let t2567: S = t295 * t2557;
-        let t2568: S = t288 * t2567;
-        let t2569: S = t1938 + t2568;
-        let t2570: S = -t2563;
-        let t2571: S = if ::mpc_runtime::Scalar::value(t294)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2563
-        } else {
-            t2570
-        };
-        let t2572: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2571;
-        let t2573: S = t309 * t2563;
-        let t2574: S = t294 * t2572;
-        let t2575: S = t2573 + t2574;
-        let t2576: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2575;
-        let t2577: S = t2576 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2582: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2563;
-        let t2583: S = t2557 + t2582;
-        let t2584: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2577;
-        let t2585: S = t2563 + t2584;
-        let t2586: S = t755 * t2583;
-        let t2587: S = t320 * t2586;
-        let t2588: S = t1968 + t2587;
-        let t2589: S = t323 * t2583;
-        let t2590: S = t320 * t2589;
-        let t2591: S = t1972 + t2590;
-        let t2592: S = -t2585;
-        let t2593: S = if ::mpc_runtime::Scalar::value(t322)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2585
-        } else {
-            t2592
-        };
-        let t2594: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2593;
-        let t2595: S = t337 * t2585;
-        let t2596: S = t322 * t2594;
-        let t2597: S = t2595 + t2596;
-        let t2598: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2597;
-        let t2599: S = t2598 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2604: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2585;
-        let t2605: S = t2557 + t2604;
-        let t2606: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2599;
-        let t2607: S = t2563 + t2606;
-        let t2608: S = t761 * t2605;
-        let t2609: S = t348 * t2608;
-        let t2610: S = t2002 + t2609;
-        let t2611: S = t351 * t2605;
-        let t2612: S = t348 * t2611;
-        let t2613: S = t2006 + t2612;
-        let t2614: S = -t2607;
-        let t2615: S = if ::mpc_runtime::Scalar::value(t350)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2607
-        } else {
-            t2614
-        };
-        let t2616: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2615;
-        let t2617: S = t365 * t2607;
-        let t2618: S = t350 * t2616;
-        let t2619: S = t2617 + t2618;
-        let t2620: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2619;
-        let t2621: S = t2620 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2626: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2607;
-        let t2627: S = t2557 + t2626;
-        let t2628: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2621;
-        let t2629: S = t2563 + t2628;
-        let t2630: S = t767 * t2627;
-        let t2631: S = t376 * t2630;
-        let t2632: S = t2036 + t2631;
-        let t2633: S = t379 * t2627;
-        let t2634: S = t376 * t2633;
-        let t2635: S = t2040 + t2634;
-        let t2636: S = -t2629;
-        let t2637: S = if ::mpc_runtime::Scalar::value(t378)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2629
-        } else {
-            t2636
-        };
-        let t2638: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2637;
-        let t2639: S = t393 * t2629;
-        let t2640: S = t378 * t2638;
-        let t2641: S = t2639 + t2640;
-        let t2642: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2641;
-        let t2643: S = t2642 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2644: S = t2588 + t2610;
-        let t2645: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2644;
-        let t2646: S = t2566 + t2645;
-        let t2647: S = t2632 + t2646;
-        let t2648: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2647;
-        let t2649: S = t2545 + t2648;
-        let t2650: S = t2591 + t2613;
-        let t2651: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2650;
-        let t2652: S = t2569 + t2651;
-        let t2653: S = t2635 + t2652;
-        let t2654: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2653;
-        let t2655: S = t2551 + t2654;
-        let t2656: S = t2585 + t2607;
-        let t2657: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2656;
-        let t2658: S = t2563 + t2657;
-        let t2659: S = t2629 + t2658;
-        let t2660: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2659;
-        let t2661: S = t2557 + t2660;
-        let t2662: S = t2599 + t2621;
-        let t2663: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2662;
-        let t2664: S = t2577 + t2663;
-        let t2665: S = t2643 + t2664;
-        let t2666: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2665;
-        let t2667: S = t2563 + t2666;
-        let t2668: S = t781 * t2661;
-        let t2669: S = t420 * t2668;
-        let t2670: S = t2090 + t2669;
-        let t2671: S = t427 * t2661;
-        let t2672: S = t420 * t2671;
-        let t2673: S = t2094 + t2672;
-        let t2674: S = -t2667;
-        let t2675: S = if ::mpc_runtime::Scalar::value(t426)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2667
-        } else {
-            t2674
-        };
-        let t2676: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2675;
-        let t2677: S = t441 * t2667;
-        let t2678: S = t426 * t2676;
-        let t2679: S = t2677 + t2678;
-        let t2680: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2679;
-        let t2681: S = t2680 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2686: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2667;
-        let t2687: S = t2661 + t2686;
-        let t2688: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2681;
-        let t2689: S = t2667 + t2688;
-        let t2690: S = t787 * t2687;
-        let t2691: S = t452 * t2690;
-        let t2692: S = t2124 + t2691;
-        let t2693: S = t455 * t2687;
-        let t2694: S = t452 * t2693;
-        let t2695: S = t2128 + t2694;
-        let t2696: S = -t2689;
-        let t2697: S = if ::mpc_runtime::Scalar::value(t454)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2689
-        } else {
-            t2696
-        };
-        let t2698: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2697;
-        let t2699: S = t469 * t2689;
-        let t2700: S = t454 * t2698;
-        let t2701: S = t2699 + t2700;
-        let t2702: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2701;
-        let t2703: S = t2702 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2708: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2689;
-        let t2709: S = t2661 + t2708;
-        let t2710: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2703;
-        let t2711: S = t2667 + t2710;
-        let t2712: S = t793 * t2709;
-        let t2713: S = t480 * t2712;
-        let t2714: S = t2158 + t2713;
-        let t2715: S = t483 * t2709;
-        let t2716: S = t480 * t2715;
-        let t2717: S = t2162 + t2716;
-        let t2718: S = -t2711;
-        let t2719: S = if ::mpc_runtime::Scalar::value(t482)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2711
-        } else {
-            t2718
-        };
-        let t2720: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2719;
-        let t2721: S = t497 * t2711;
-        let t2722: S = t482 * t2720;
-        let t2723: S = t2721 + t2722;
-        let t2724: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2723;
-        let t2725: S = t2724 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2730: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2711;
-        let t2731: S = t2661 + t2730;
-        let t2732: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2725;
-        let t2733: S = t2667 + t2732;
-        let t2734: S = t799 * t2731;
-        let t2735: S = t508 * t2734;
-        let t2736: S = t2192 + t2735;
-        let t2737: S = t511 * t2731;
-        let t2738: S = t508 * t2737;
-        let t2739: S = t2196 + t2738;
-        let t2740: S = -t2733;
-        let t2741: S = if ::mpc_runtime::Scalar::value(t510)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2733
-        } else {
-            t2740
-        };
-        let t2742: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2741;
-        let t2743: S = t525 * t2733;
-        let t2744: S = t510 * t2742;
-        let t2745: S = t2743 + t2744;
-        let t2746: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2745;
-        let t2747: S = t2746 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2748: S = t2692 + t2714;
-        let t2749: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2748;
-        let t2750: S = t2670 + t2749;
-        let t2751: S = t2736 + t2750;
-        let t2752: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2751;
-        let t2753: S = t2649 + t2752;
-        let t2754: S = t2695 + t2717;
-        let t2755: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2754;
-        let t2756: S = t2673 + t2755;
-        let t2757: S = t2739 + t2756;
-        let t2758: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2757;
-        let t2759: S = t2655 + t2758;
-        let t2760: S = t2689 + t2711;
-        let t2761: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2760;
-        let t2762: S = t2667 + t2761;
-        let t2763: S = t2733 + t2762;
-        let t2764: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2763;
-        let t2765: S = t2661 + t2764;
-        let t2766: S = t2703 + t2725;
-        let t2767: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2766;
-        let t2768: S = t2681 + t2767;
-        let t2769: S = t2747 + t2768;
-        let t2770: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2769;
-        let t2771: S = t2667 + t2770;
-        let t2772: S = t813 * t2765;
-        let t2773: S = t552 * t2772;
-        let t2774: S = t2246 + t2773;
-        let t2775: S = t559 * t2765;
-        let t2776: S = t552 * t2775;
-        let t2777: S = t2250 + t2776;
-        let t2778: S = -t2771;
-        let t2779: S = if ::mpc_runtime::Scalar::value(t558)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2771
-        } else {
-            t2778
-        };
-        let t2780: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2779;
-        let t2781: S = t573 * t2771;
-        let t2782: S = t558 * t2780;
-        let t2783: S = t2781 + t2782;
-        let t2784: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2783;
-        let t2785: S = t2784 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2790: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2771;
-        let t2791: S = t2765 + t2790;
-        let t2792: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2785;
-        let t2793: S = t2771 + t2792;
-        let t2794: S = t819 * t2791;
-        let t2795: S = t584 * t2794;
-        let t2796: S = t2280 + t2795;
-        let t2797: S = t587 * t2791;
-        let t2798: S = t584 * t2797;
-        let t2799: S = t2284 + t2798;
-        let t2800: S = -t2793;
-        let t2801: S = if ::mpc_runtime::Scalar::value(t586)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2793
-        } else {
-            t2800
-        };
-        let t2802: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2801;
-        let t2803: S = t601 * t2793;
-        let t2804: S = t586 * t2802;
-        let t2805: S = t2803 + t2804;
-        let t2806: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2805;
-        let t2807: S = t2806 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2812: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2793;
-        let t2813: S = t2765 + t2812;
-        let t2814: S = <S as ::mpc_runtime::Scalar>::constant(0.005) * t2807;
-        let t2815: S = t2771 + t2814;
-        let t2816: S = t825 * t2813;
-        let t2817: S = t612 * t2816;
-        let t2818: S = t2314 + t2817;
-        let t2819: S = t615 * t2813;
-        let t2820: S = t612 * t2819;
-        let t2821: S = t2318 + t2820;
-        let t2822: S = -t2815;
-        let t2823: S = if ::mpc_runtime::Scalar::value(t614)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2815
-        } else {
-            t2822
-        };
-        let t2824: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2823;
-        let t2825: S = t629 * t2815;
-        let t2826: S = t614 * t2824;
-        let t2827: S = t2825 + t2826;
-        let t2828: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2827;
-        let t2829: S = t2828 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2834: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2815;
-        let t2835: S = t2765 + t2834;
-        let t2836: S = <S as ::mpc_runtime::Scalar>::constant(0.01) * t2829;
-        let t2837: S = t2771 + t2836;
-        let t2838: S = t831 * t2835;
-        let t2839: S = t640 * t2838;
-        let t2840: S = t2348 + t2839;
-        let t2841: S = t643 * t2835;
-        let t2842: S = t640 * t2841;
-        let t2843: S = t2352 + t2842;
-        let t2844: S = -t2837;
-        let t2845: S = if ::mpc_runtime::Scalar::value(t642)
-            >= ::mpc_runtime::Scalar::value(<S as ::mpc_runtime::Scalar>::constant(0.0))
-        {
-            t2837
-        } else {
-            t2844
-        };
-        let t2846: S = <S as ::mpc_runtime::Scalar>::constant(0.00032702) * t2845;
-        let t2847: S = t657 * t2837;
-        let t2848: S = t642 * t2846;
-        let t2849: S = t2847 + t2848;
-        let t2850: S = <S as ::mpc_runtime::Scalar>::constant(0.1) - t2849;
-        let t2851: S = t2850 / <S as ::mpc_runtime::Scalar>::constant(0.0021);
-        let t2852: S = t2796 + t2818;
-        let t2853: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2852;
-        let t2854: S = t2774 + t2853;
-        let t2855: S = t2840 + t2854;
-        let t2856: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2855;
-        let t2857: S = t2753 + t2856;
-        let t2858: S = t2799 + t2821;
-        let t2859: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2858;
-        let t2860: S = t2777 + t2859;
-        let t2861: S = t2843 + t2860;
-        let t2862: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2861;
-        let t2863: S = t2759 + t2862;
-        let t2864: S = t2793 + t2815;
-        let t2865: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2864;
-        let t2866: S = t2771 + t2865;
-        let t2867: S = t2837 + t2866;
-        let t2868: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2867;
-        let t2869: S = t2765 + t2868;
-        let t2870: S = t2807 + t2829;
-        let t2871: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2870;
-        let t2872: S = t2785 + t2871;
-        let t2873: S = t2851 + t2872;
-        let t2874: S = <S as ::mpc_runtime::Scalar>::constant(0.0016666666666666668)
-            * t2873;
-        let t2875: S = t2771 + t2874;
+        let t2376: S = S::constant(0.0016666666666666668)
+            * (t1731 + t110 * (t705 * t1727)
+                + S::constant(2.0)
+                    * (t1676
+                        + (t1701 + t81 * (t701 * S::constant(-0.0011904761904761908)))))
+            + S::constant(0.0016666666666666668)
+                * (t1880 + t244 * (t735 * t1874)
+                    + (t1777 + t156 * (t717 * t1765)
+                        + S::constant(2.0)
+                            * (t1812 + t188 * (t723 * t1806)
+                                + (t1846 + t216 * (t729 * t1840)))))
+            + S::constant(0.0016666666666666668)
+                * (t2036 + t376 * (t767 * t2030)
+                    + (t1934 + t288 * (t749 * t1920)
+                        + S::constant(2.0)
+                            * (t1968 + t320 * (t755 * t1962)
+                                + (t2002 + t348 * (t761 * t1996)))))
+            + S::constant(0.0016666666666666668)
+                * (t2192 + t508 * (t799 * t2186)
+                    + (t2090 + t420 * (t781 * t2076)
+                        + S::constant(2.0)
+                            * (t2124 + t452 * (t787 * t2118)
+                                + (t2158 + t480 * (t793 * t2152)))))
+            + S::constant(0.0016666666666666668)
+                * (t2348 + t640 * (t831 * t2342)
+                    + (t2246 + t552 * (t813 * t2232)
+                        + S::constant(2.0)
+                            * (t2280 + t584 * (t819 * t2274)
+                                + (t2314 + t612 * (t825 * t2308)))));
+        let t2382: S = S::constant(0.0016666666666666668)
+            * (t1735 + t110 * (t113 * t1727)
+                + S::constant(2.0)
+                    * (t1677
+                        + (t1705 + t81 * (t84 * S::constant(-0.0011904761904761908)))))
+            + S::constant(0.0016666666666666668)
+                * (t1884 + t244 * (t247 * t1874)
+                    + (t1781 + t156 * (t163 * t1765)
+                        + S::constant(2.0)
+                            * (t1816 + t188 * (t191 * t1806)
+                                + (t1850 + t216 * (t219 * t1840)))))
+            + S::constant(0.0016666666666666668)
+                * (t2040 + t376 * (t379 * t2030)
+                    + (t1938 + t288 * (t295 * t1920)
+                        + S::constant(2.0)
+                            * (t1972 + t320 * (t323 * t1962)
+                                + (t2006 + t348 * (t351 * t1996)))))
+            + S::constant(0.0016666666666666668)
+                * (t2196 + t508 * (t511 * t2186)
+                    + (t2094 + t420 * (t427 * t2076)
+                        + S::constant(2.0)
+                            * (t2128 + t452 * (t455 * t2118)
+                                + (t2162 + t480 * (t483 * t2152)))))
+            + S::constant(0.0016666666666666668)
+                * (t2352 + t640 * (t643 * t2342)
+                    + (t2250 + t552 * (t559 * t2232)
+                        + S::constant(2.0)
+                            * (t2284 + t584 * (t587 * t2274)
+                                + (t2318 + t612 * (t615 * t2308)))));
+        let t2388: S = t2232
+            + S::constant(0.0016666666666666668)
+                * (t2346 + (t2244 + S::constant(2.0) * (t2278 + t2312)));
+        let t2394: S = t2238
+            + S::constant(0.0016666666666666668)
+                * ((S::constant(1.0)
+                    - (t651 * t2344
+                        + t640
+                            * (S::constant(4.8276)
+                                * (if ::mpc_runtime::Scalar::value(t640)
+                                    >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                {
+                                    t2344
+                                } else {
+                                    -t2344
+                                })))) / S::constant(0.4212)
+                    + (t2260 + S::constant(2.0) * (t2294 + t2328)));
+        let t2400: S = t2244
+            + S::constant(0.0016666666666666668)
+                * ((S::constant(-0.1)
+                    - (t657 * t2346
+                        + t642
+                            * (S::constant(0.00032702)
+                                * (if ::mpc_runtime::Scalar::value(t642)
+                                    >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                {
+                                    t2346
+                                } else {
+                                    -t2346
+                                })))) / S::constant(0.0021)
+                    + (t2268 + S::constant(2.0) * (t2302 + t2336)));
+        let t2408: S = (S::constant(0.1)
+            - (t70 * S::constant(0.23809523809523814)
+                + t55
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t55)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            S::constant(0.23809523809523814)
+                        } else {
+                            S::constant(-0.23809523809523814)
+                        })))) / S::constant(0.0021);
+        let t2410: S = S::constant(0.005) * t2408;
+        let t2424: S = (S::constant(0.1)
+            - (t98 * t2410
+                + t83
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t83)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t2410
+                        } else {
+                            -t2410
+                        })))) / S::constant(0.0021);
+        let t2427: S = S::constant(0.00005) * t2408;
+        let t2428: S = S::constant(0.01) * t2424;
+        let t2454: S = S::constant(0.0016666666666666668)
+            * (t2428 + S::constant(2.0) * (S::constant(0.23809523809523814) + t2410));
+        let t2458: S = (S::constant(0.1)
+            - (t127 * t2428
+                + t112
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t112)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t2428
+                        } else {
+                            -t2428
+                        })))) / S::constant(0.0021)
+            + (S::constant(47.61904761904763) + S::constant(2.0) * (t2408 + t2424));
+        let t2459: S = S::constant(0.0016666666666666668) * t2458;
+        let t2473: S = (S::constant(0.1)
+            - (t177 * t2459
+                + t162
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t162)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t2459
+                        } else {
+                            -t2459
+                        })))) / S::constant(0.0021);
+        let t2479: S = t2454 + S::constant(0.000008333333333333334) * t2458;
+        let t2481: S = t2459 + S::constant(0.005) * t2473;
+        let t2495: S = (S::constant(0.1)
+            - (t205 * t2481
+                + t190
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t190)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t2481
+                        } else {
+                            -t2481
+                        })))) / S::constant(0.0021);
+        let t2501: S = t2454 + S::constant(0.005) * t2481;
+        let t2503: S = t2459 + S::constant(0.005) * t2495;
+        let t2517: S = (S::constant(0.1)
+            - (t233 * t2503
+                + t218
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t218)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t2503
+                        } else {
+                            -t2503
+                        })))) / S::constant(0.0021);
+        let t2523: S = t2454 + S::constant(0.01) * t2503;
+        let t2525: S = t2459 + S::constant(0.01) * t2517;
+        let t2557: S = t2454
+            + S::constant(0.0016666666666666668)
+                * (t2525 + (t2459 + S::constant(2.0) * (t2481 + t2503)));
+        let t2563: S = t2459
+            + S::constant(0.0016666666666666668)
+                * ((S::constant(0.1)
+                    - (t261 * t2525
+                        + t246
+                            * (S::constant(0.00032702)
+                                * (if ::mpc_runtime::Scalar::value(t246)
+                                    >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                {
+                                    t2525
+                                } else {
+                                    -t2525
+                                })))) / S::constant(0.0021)
+                    + (t2473 + S::constant(2.0) * (t2495 + t2517)));
+        let t2577: S = (S::constant(0.1)
+            - (t309 * t2563
+                + t294
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t294)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t2563
+                        } else {
+                            -t2563
+                        })))) / S::constant(0.0021);
+        let t2583: S = t2557 + S::constant(0.005) * t2563;
+        let t2585: S = t2563 + S::constant(0.005) * t2577;
+        let t2599: S = (S::constant(0.1)
+            - (t337 * t2585
+                + t322
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t322)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t2585
+                        } else {
+                            -t2585
+                        })))) / S::constant(0.0021);
+        let t2605: S = t2557 + S::constant(0.005) * t2585;
+        let t2607: S = t2563 + S::constant(0.005) * t2599;
+        let t2621: S = (S::constant(0.1)
+            - (t365 * t2607
+                + t350
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t350)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t2607
+                        } else {
+                            -t2607
+                        })))) / S::constant(0.0021);
+        let t2627: S = t2557 + S::constant(0.01) * t2607;
+        let t2629: S = t2563 + S::constant(0.01) * t2621;
+        let t2661: S = t2557
+            + S::constant(0.0016666666666666668)
+                * (t2629 + (t2563 + S::constant(2.0) * (t2585 + t2607)));
+        let t2667: S = t2563
+            + S::constant(0.0016666666666666668)
+                * ((S::constant(0.1)
+                    - (t393 * t2629
+                        + t378
+                            * (S::constant(0.00032702)
+                                * (if ::mpc_runtime::Scalar::value(t378)
+                                    >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                {
+                                    t2629
+                                } else {
+                                    -t2629
+                                })))) / S::constant(0.0021)
+                    + (t2577 + S::constant(2.0) * (t2599 + t2621)));
+        let t2681: S = (S::constant(0.1)
+            - (t441 * t2667
+                + t426
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t426)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t2667
+                        } else {
+                            -t2667
+                        })))) / S::constant(0.0021);
+        let t2687: S = t2661 + S::constant(0.005) * t2667;
+        let t2689: S = t2667 + S::constant(0.005) * t2681;
+        let t2703: S = (S::constant(0.1)
+            - (t469 * t2689
+                + t454
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t454)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t2689
+                        } else {
+                            -t2689
+                        })))) / S::constant(0.0021);
+        let t2709: S = t2661 + S::constant(0.005) * t2689;
+        let t2711: S = t2667 + S::constant(0.005) * t2703;
+        let t2725: S = (S::constant(0.1)
+            - (t497 * t2711
+                + t482
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t482)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t2711
+                        } else {
+                            -t2711
+                        })))) / S::constant(0.0021);
+        let t2731: S = t2661 + S::constant(0.01) * t2711;
+        let t2733: S = t2667 + S::constant(0.01) * t2725;
+        let t2765: S = t2661
+            + S::constant(0.0016666666666666668)
+                * (t2733 + (t2667 + S::constant(2.0) * (t2689 + t2711)));
+        let t2771: S = t2667
+            + S::constant(0.0016666666666666668)
+                * ((S::constant(0.1)
+                    - (t525 * t2733
+                        + t510
+                            * (S::constant(0.00032702)
+                                * (if ::mpc_runtime::Scalar::value(t510)
+                                    >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                {
+                                    t2733
+                                } else {
+                                    -t2733
+                                })))) / S::constant(0.0021)
+                    + (t2681 + S::constant(2.0) * (t2703 + t2725)));
+        let t2785: S = (S::constant(0.1)
+            - (t573 * t2771
+                + t558
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t558)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t2771
+                        } else {
+                            -t2771
+                        })))) / S::constant(0.0021);
+        let t2791: S = t2765 + S::constant(0.005) * t2771;
+        let t2793: S = t2771 + S::constant(0.005) * t2785;
+        let t2807: S = (S::constant(0.1)
+            - (t601 * t2793
+                + t586
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t586)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t2793
+                        } else {
+                            -t2793
+                        })))) / S::constant(0.0021);
+        let t2813: S = t2765 + S::constant(0.005) * t2793;
+        let t2815: S = t2771 + S::constant(0.005) * t2807;
+        let t2829: S = (S::constant(0.1)
+            - (t629 * t2815
+                + t614
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t614)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t2815
+                        } else {
+                            -t2815
+                        })))) / S::constant(0.0021);
+        let t2835: S = t2765 + S::constant(0.01) * t2815;
+        let t2837: S = t2771 + S::constant(0.01) * t2829;
+        let t2857: S = S::constant(0.0016666666666666668)
+            * (t1731 + t110 * (t705 * t2427)
+                + S::constant(2.0)
+                    * (t1676
+                        + (t1701 + t81 * (t701 * S::constant(0.0011904761904761908)))))
+            + S::constant(0.0016666666666666668)
+                * (t1880 + t244 * (t735 * t2523)
+                    + (t1777 + t156 * (t717 * t2454)
+                        + S::constant(2.0)
+                            * (t1812 + t188 * (t723 * t2479)
+                                + (t1846 + t216 * (t729 * t2501)))))
+            + S::constant(0.0016666666666666668)
+                * (t2036 + t376 * (t767 * t2627)
+                    + (t1934 + t288 * (t749 * t2557)
+                        + S::constant(2.0)
+                            * (t1968 + t320 * (t755 * t2583)
+                                + (t2002 + t348 * (t761 * t2605)))))
+            + S::constant(0.0016666666666666668)
+                * (t2192 + t508 * (t799 * t2731)
+                    + (t2090 + t420 * (t781 * t2661)
+                        + S::constant(2.0)
+                            * (t2124 + t452 * (t787 * t2687)
+                                + (t2158 + t480 * (t793 * t2709)))))
+            + S::constant(0.0016666666666666668)
+                * (t2348 + t640 * (t831 * t2835)
+                    + (t2246 + t552 * (t813 * t2765)
+                        + S::constant(2.0)
+                            * (t2280 + t584 * (t819 * t2791)
+                                + (t2314 + t612 * (t825 * t2813)))));
+        let t2863: S = S::constant(0.0016666666666666668)
+            * (t1735 + t110 * (t113 * t2427)
+                + S::constant(2.0)
+                    * (t1677
+                        + (t1705 + t81 * (t84 * S::constant(0.0011904761904761908)))))
+            + S::constant(0.0016666666666666668)
+                * (t1884 + t244 * (t247 * t2523)
+                    + (t1781 + t156 * (t163 * t2454)
+                        + S::constant(2.0)
+                            * (t1816 + t188 * (t191 * t2479)
+                                + (t1850 + t216 * (t219 * t2501)))))
+            + S::constant(0.0016666666666666668)
+                * (t2040 + t376 * (t379 * t2627)
+                    + (t1938 + t288 * (t295 * t2557)
+                        + S::constant(2.0)
+                            * (t1972 + t320 * (t323 * t2583)
+                                + (t2006 + t348 * (t351 * t2605)))))
+            + S::constant(0.0016666666666666668)
+                * (t2196 + t508 * (t511 * t2731)
+                    + (t2094 + t420 * (t427 * t2661)
+                        + S::constant(2.0)
+                            * (t2128 + t452 * (t455 * t2687)
+                                + (t2162 + t480 * (t483 * t2709)))))
+            + S::constant(0.0016666666666666668)
+                * (t2352 + t640 * (t643 * t2835)
+                    + (t2250 + t552 * (t559 * t2765)
+                        + S::constant(2.0)
+                            * (t2284 + t584 * (t587 * t2791)
+                                + (t2318 + t612 * (t615 * t2813)))));
+        let t2869: S = t2765
+            + S::constant(0.0016666666666666668)
+                * (t2837 + (t2771 + S::constant(2.0) * (t2793 + t2815)));
+        let t2875: S = t2771
+            + S::constant(0.0016666666666666668)
+                * ((S::constant(0.1)
+                    - (t657 * t2837
+                        + t642
+                            * (S::constant(0.00032702)
+                                * (if ::mpc_runtime::Scalar::value(t642)
+                                    >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                {
+                                    t2837
+                                } else {
+                                    -t2837
+                                })))) / S::constant(0.0021)
+                    + (t2785 + S::constant(2.0) * (t2807 + t2829)));
         (
             [t666, t672, t678, t684, t690],
             [
@@ -4187,11 +2494,11 @@ impl AsrTrackerRti {
         x: &[S; 5usize],
         p: &[S; 4usize],
     ) -> ([S; 5usize], [S; 0usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t3: S = x[3usize];
-        let t4: S = x[4usize];
+        let t0: S = x[0];
+        let t1: S = x[1];
+        let t2: S = x[2];
+        let t3: S = x[3];
+        let t4: S = x[4];
         ([t0, t1, t2, t3, t4], [])
     }
     /// The observed quantities alone (what the objective needs).
@@ -4201,11 +2508,11 @@ impl AsrTrackerRti {
         x: &[S; 5usize],
         p: &[S; 4usize],
     ) -> [S; 5usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t3: S = x[3usize];
-        let t4: S = x[4usize];
+        let t0: S = x[0];
+        let t1: S = x[1];
+        let t2: S = x[2];
+        let t3: S = x[3];
+        let t4: S = x[4];
         [t0, t1, t2, t3, t4]
     }
 }
@@ -4346,31 +2653,31 @@ for AsrTrackerRtiKernels<T> {
     fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 88usize, 80usize>) {
         for k in 0..20usize {
             let (v, r) = (8usize + 0usize + k, 0usize + k);
-            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
-            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(1000.0);
+            qp.h[v][v] = T::constant(20.0);
+            qp.g[v] = T::constant(1000.0);
             qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
+            qp.a[r][v] = T::constant(1.0);
         }
         for k in 0..20usize {
             let (v, r) = (8usize + 20usize + k, 20usize + k);
-            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
-            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(1000.0);
+            qp.h[v][v] = T::constant(20.0);
+            qp.g[v] = T::constant(1000.0);
             qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(-1.0);
+            qp.a[r][v] = T::constant(-1.0);
         }
         for k in 0..20usize {
             let (v, r) = (8usize + 40usize + k, 40usize + k);
-            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
-            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(1000.0);
+            qp.h[v][v] = T::constant(20.0);
+            qp.g[v] = T::constant(1000.0);
             qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
+            qp.a[r][v] = T::constant(1.0);
         }
         for k in 0..20usize {
             let (v, r) = (8usize + 60usize + k, 60usize + k);
-            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
-            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(1000.0);
+            qp.h[v][v] = T::constant(20.0);
+            qp.g[v] = T::constant(1000.0);
             qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(-1.0);
+            qp.a[r][v] = T::constant(-1.0);
         }
     }
     fn check(
@@ -4422,34 +2729,26 @@ for AsrTrackerRtiKernels<T> {
             finite_model = finite_model & finite(&next) & finite(&obs)
                 & finite(&obs_jac);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
+            cost += T::constant(100.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
+            cost += T::constant(100.0) * e * e;
             let e = obs[2usize] - reference.track[k][2usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let v = -p[0usize] - obs[3usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+                cost += T::constant(1000.0) * v + T::constant(10.0) * v * v;
             }
             let v = obs[3usize] - p[0usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+                cost += T::constant(1000.0) * v + T::constant(10.0) * v * v;
             }
             let v = -p[1usize] - obs[4usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+                cost += T::constant(1000.0) * v + T::constant(10.0) * v * v;
             }
             let v = obs[4usize] - p[1usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+                cost += T::constant(1000.0) * v + T::constant(10.0) * v * v;
             }
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
@@ -4459,33 +2758,25 @@ for AsrTrackerRtiKernels<T> {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
         }
         for j in 0..2usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
         }
         for j in 0..2usize {
             let e = moves[j][2usize] - uref[2usize];
             let d = moves[j][2usize]
                 - if j == 0 { uprev[2usize] } else { moves[j - 1][2usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
         }
         for j in 0..2usize {
             let e = moves[j][3usize] - uref[3usize];
             let d = moves[j][3usize]
                 - if j == 0 { uprev[3usize] } else { moves[j - 1][3usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
         }
         if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -4502,38 +2793,18 @@ for AsrTrackerRtiKernels<T> {
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         {
-            let c0: T = moves[0usize][0usize];
-            let c1: T = moves[0usize][1usize];
-            let c2: T = moves[0usize][2usize];
-            let c3: T = moves[0usize][3usize];
-            let c4: T = moves[1usize][0usize];
-            let c5: T = moves[1usize][1usize];
-            let c6: T = moves[1usize][2usize];
-            let c7: T = moves[1usize][3usize];
-            let c8: T = uref[0usize];
-            let c9: T = uref[1usize];
-            let c10: T = uref[2usize];
-            let c11: T = uref[3usize];
-            let c19: T = c8 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
-            let c20: T = c9 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
-            let c21: T = c10 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
-            let c22: T = c11 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
-            let c23: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.02);
-            let c24: T = c19 + c23;
-            let c25: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.02);
-            let c26: T = c20 + c25;
-            let c27: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.02);
-            let c28: T = c21 + c27;
-            let c29: T = c3 * <T as ::mpc_runtime::Scalar>::constant(0.02);
-            let c30: T = c22 + c29;
-            let c31: T = c4 * <T as ::mpc_runtime::Scalar>::constant(0.02);
-            let c32: T = c19 + c31;
-            let c33: T = c5 * <T as ::mpc_runtime::Scalar>::constant(0.02);
-            let c34: T = c20 + c33;
-            let c35: T = c6 * <T as ::mpc_runtime::Scalar>::constant(0.02);
-            let c36: T = c21 + c35;
-            let c37: T = c7 * <T as ::mpc_runtime::Scalar>::constant(0.02);
-            let c38: T = c22 + c37;
+            let c19: T = uref[0] * T::constant(-0.02);
+            let c20: T = uref[1] * T::constant(-0.02);
+            let c21: T = uref[2] * T::constant(-0.02);
+            let c22: T = uref[3] * T::constant(-0.02);
+            let c24: T = c19 + moves[0][0] * T::constant(0.02);
+            let c26: T = c20 + moves[0][1] * T::constant(0.02);
+            let c28: T = c21 + moves[0][2] * T::constant(0.02);
+            let c30: T = c22 + moves[0][3] * T::constant(0.02);
+            let c32: T = c19 + moves[1][0] * T::constant(0.02);
+            let c34: T = c20 + moves[1][1] * T::constant(0.02);
+            let c36: T = c21 + moves[1][2] * T::constant(0.02);
+            let c38: T = c22 + moves[1][3] * T::constant(0.02);
             self.gsum[0usize] = c24;
             self.gsum[1usize] = c26;
             self.gsum[2usize] = c28;
@@ -4543,715 +2814,247 @@ for AsrTrackerRtiKernels<T> {
             self.gsum[6usize] = c36;
             self.gsum[7usize] = c38;
         }
-        self.hsum[0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.02);
-        self.hsum[1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.02);
-        self.hsum[2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.02);
-        self.hsum[3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[3usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.02);
-        self.hsum[4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[4usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[4usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.02);
-        self.hsum[5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[5usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[5usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[5usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(0.02);
-        self.hsum[6usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[6usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[6usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[6usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[6usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[6usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[6usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(0.02);
-        self.hsum[7usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[7usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[7usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[7usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[7usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[7usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[7usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[7usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(0.02);
+        self.hsum[0usize][0usize] = T::constant(0.02);
+        self.hsum[1usize][0usize] = T::constant(0.0);
+        self.hsum[1usize][1usize] = T::constant(0.02);
+        self.hsum[2usize][0usize] = T::constant(0.0);
+        self.hsum[2usize][1usize] = T::constant(0.0);
+        self.hsum[2usize][2usize] = T::constant(0.02);
+        self.hsum[3usize][0usize] = T::constant(0.0);
+        self.hsum[3usize][1usize] = T::constant(0.0);
+        self.hsum[3usize][2usize] = T::constant(0.0);
+        self.hsum[3usize][3usize] = T::constant(0.02);
+        self.hsum[4usize][0usize] = T::constant(0.0);
+        self.hsum[4usize][1usize] = T::constant(0.0);
+        self.hsum[4usize][2usize] = T::constant(0.0);
+        self.hsum[4usize][3usize] = T::constant(0.0);
+        self.hsum[4usize][4usize] = T::constant(0.02);
+        self.hsum[5usize][0usize] = T::constant(0.0);
+        self.hsum[5usize][1usize] = T::constant(0.0);
+        self.hsum[5usize][2usize] = T::constant(0.0);
+        self.hsum[5usize][3usize] = T::constant(0.0);
+        self.hsum[5usize][4usize] = T::constant(0.0);
+        self.hsum[5usize][5usize] = T::constant(0.02);
+        self.hsum[6usize][0usize] = T::constant(0.0);
+        self.hsum[6usize][1usize] = T::constant(0.0);
+        self.hsum[6usize][2usize] = T::constant(0.0);
+        self.hsum[6usize][3usize] = T::constant(0.0);
+        self.hsum[6usize][4usize] = T::constant(0.0);
+        self.hsum[6usize][5usize] = T::constant(0.0);
+        self.hsum[6usize][6usize] = T::constant(0.02);
+        self.hsum[7usize][0usize] = T::constant(0.0);
+        self.hsum[7usize][1usize] = T::constant(0.0);
+        self.hsum[7usize][2usize] = T::constant(0.0);
+        self.hsum[7usize][3usize] = T::constant(0.0);
+        self.hsum[7usize][4usize] = T::constant(0.0);
+        self.hsum[7usize][5usize] = T::constant(0.0);
+        self.hsum[7usize][6usize] = T::constant(0.0);
+        self.hsum[7usize][7usize] = T::constant(0.02);
         self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 5usize];
         for k in 0..19usize {
             {
-                let c0: T = moves[0usize][0usize];
-                let c1: T = moves[0usize][1usize];
-                let c2: T = moves[0usize][2usize];
-                let c3: T = moves[0usize][3usize];
-                let c4: T = moves[1usize][0usize];
-                let c5: T = moves[1usize][1usize];
-                let c6: T = moves[1usize][2usize];
-                let c7: T = moves[1usize][3usize];
-                let c9: T = self.sens[0usize][0usize];
-                let c10: T = self.sens[0usize][1usize];
-                let c11: T = self.sens[0usize][2usize];
-                let c12: T = self.sens[0usize][3usize];
-                let c13: T = self.sens[0usize][4usize];
-                let c14: T = self.sens[0usize][5usize];
-                let c15: T = self.sens[0usize][6usize];
-                let c16: T = self.sens[0usize][7usize];
-                let c17: T = self.sens[1usize][0usize];
-                let c18: T = self.sens[1usize][1usize];
-                let c19: T = self.sens[1usize][2usize];
-                let c20: T = self.sens[1usize][3usize];
-                let c21: T = self.sens[1usize][4usize];
-                let c22: T = self.sens[1usize][5usize];
-                let c23: T = self.sens[1usize][6usize];
-                let c24: T = self.sens[1usize][7usize];
-                let c25: T = self.sens[2usize][0usize];
-                let c26: T = self.sens[2usize][1usize];
-                let c27: T = self.sens[2usize][2usize];
-                let c28: T = self.sens[2usize][3usize];
-                let c29: T = self.sens[2usize][4usize];
-                let c30: T = self.sens[2usize][5usize];
-                let c31: T = self.sens[2usize][6usize];
-                let c32: T = self.sens[2usize][7usize];
-                let c33: T = self.sens[3usize][0usize];
-                let c34: T = self.sens[3usize][1usize];
-                let c35: T = self.sens[3usize][2usize];
-                let c36: T = self.sens[3usize][3usize];
-                let c37: T = self.sens[3usize][4usize];
-                let c38: T = self.sens[3usize][5usize];
-                let c39: T = self.sens[3usize][6usize];
-                let c40: T = self.sens[3usize][7usize];
-                let c41: T = self.sens[4usize][0usize];
-                let c42: T = self.sens[4usize][1usize];
-                let c43: T = self.sens[4usize][2usize];
-                let c44: T = self.sens[4usize][3usize];
-                let c45: T = self.sens[4usize][4usize];
-                let c46: T = self.sens[4usize][5usize];
-                let c47: T = self.sens[4usize][6usize];
-                let c48: T = self.sens[4usize][7usize];
-                let c49: T = self.hsum[0usize][0usize];
-                let c50: T = self.hsum[1usize][0usize];
-                let c51: T = self.hsum[1usize][1usize];
-                let c52: T = self.hsum[2usize][0usize];
-                let c53: T = self.hsum[2usize][1usize];
-                let c54: T = self.hsum[2usize][2usize];
-                let c55: T = self.hsum[3usize][0usize];
-                let c56: T = self.hsum[3usize][1usize];
-                let c57: T = self.hsum[3usize][2usize];
-                let c58: T = self.hsum[3usize][3usize];
-                let c59: T = self.hsum[4usize][0usize];
-                let c60: T = self.hsum[4usize][1usize];
-                let c61: T = self.hsum[4usize][2usize];
-                let c62: T = self.hsum[4usize][3usize];
-                let c63: T = self.hsum[4usize][4usize];
-                let c64: T = self.hsum[5usize][0usize];
-                let c65: T = self.hsum[5usize][1usize];
-                let c66: T = self.hsum[5usize][2usize];
-                let c67: T = self.hsum[5usize][3usize];
-                let c68: T = self.hsum[5usize][4usize];
-                let c69: T = self.hsum[5usize][5usize];
-                let c70: T = self.hsum[6usize][0usize];
-                let c71: T = self.hsum[6usize][1usize];
-                let c72: T = self.hsum[6usize][2usize];
-                let c73: T = self.hsum[6usize][3usize];
-                let c74: T = self.hsum[6usize][4usize];
-                let c75: T = self.hsum[6usize][5usize];
-                let c76: T = self.hsum[6usize][6usize];
-                let c77: T = self.hsum[7usize][0usize];
-                let c78: T = self.hsum[7usize][1usize];
-                let c79: T = self.hsum[7usize][2usize];
-                let c80: T = self.hsum[7usize][3usize];
-                let c81: T = self.hsum[7usize][4usize];
-                let c82: T = self.hsum[7usize][5usize];
-                let c83: T = self.hsum[7usize][6usize];
-                let c84: T = self.hsum[7usize][7usize];
-                let c85: T = self.gsum[0usize];
-                let c86: T = self.gsum[1usize];
-                let c87: T = self.gsum[2usize];
-                let c88: T = self.gsum[3usize];
-                let c89: T = self.gsum[4usize];
-                let c90: T = self.gsum[5usize];
-                let c91: T = self.gsum[6usize];
-                let c92: T = self.gsum[7usize];
-                let c93: T = if k.min(1usize) == 0usize {
+                let c0: T = moves[0][0];
+                let c1: T = moves[0][1];
+                let c2: T = moves[0][2];
+                let c3: T = moves[0][3];
+                let c4: T = moves[1][0];
+                let c5: T = moves[1][1];
+                let c6: T = moves[1][2];
+                let c7: T = moves[1][3];
+                let c25: T = self.sens[2][0];
+                let c26: T = self.sens[2][1];
+                let c27: T = self.sens[2][2];
+                let c28: T = self.sens[2][3];
+                let c29: T = self.sens[2][4];
+                let c30: T = self.sens[2][5];
+                let c31: T = self.sens[2][6];
+                let c32: T = self.sens[2][7];
+                let c33: T = self.sens[3][0];
+                let c34: T = self.sens[3][1];
+                let c35: T = self.sens[3][2];
+                let c36: T = self.sens[3][3];
+                let c37: T = self.sens[3][4];
+                let c38: T = self.sens[3][5];
+                let c39: T = self.sens[3][6];
+                let c40: T = self.sens[3][7];
+                let c41: T = self.sens[4][0];
+                let c42: T = self.sens[4][1];
+                let c43: T = self.sens[4][2];
+                let c44: T = self.sens[4][3];
+                let c45: T = self.sens[4][4];
+                let c46: T = self.sens[4][5];
+                let c47: T = self.sens[4][6];
+                let c48: T = self.sens[4][7];
+                let c93: T = if k.min(1) == 0 {
                     <T as ::mpc_runtime::Real>::ONE
                 } else {
                     <T as ::mpc_runtime::Real>::ZERO
                 };
-                let c94: T = if k.min(1usize) == 1usize {
+                let c94: T = if k.min(1) == 1 {
                     <T as ::mpc_runtime::Real>::ONE
                 } else {
                     <T as ::mpc_runtime::Real>::ZERO
                 };
-                let c96: T = self.jac[k][0usize];
-                let c97: T = self.jac[k][1usize];
-                let c98: T = self.jac[k][2usize];
-                let c99: T = self.jac[k][3usize];
-                let c100: T = self.jac[k][4usize];
-                let c101: T = self.jac[k][5usize];
-                let c102: T = self.jac[k][6usize];
-                let c103: T = self.jac[k][7usize];
-                let c104: T = self.jac[k][8usize];
-                let c105: T = self.jac[k][9usize];
-                let c106: T = self.jac[k][10usize];
-                let c107: T = self.jac[k][11usize];
-                let c108: T = self.jac[k][12usize];
-                let c109: T = self.jac[k][13usize];
-                let c110: T = self.jac[k][14usize];
-                let c111: T = self.jac[k][15usize];
-                let c112: T = self.jac[k][16usize];
-                let c113: T = self.jac[k][17usize];
-                let c114: T = self.jac[k][18usize];
-                let c115: T = self.jac[k][19usize];
-                let c116: T = self.jac[k][20usize];
-                let c117: T = self.jac[k][21usize];
-                let c118: T = self.jac[k][22usize];
-                let c119: T = self.jac[k][23usize];
-                let c120: T = self.jac[k][24usize];
-                let c121: T = self.jac[k][25usize];
-                let c122: T = self.jac[k][26usize];
-                let c123: T = self.jac[k][27usize];
-                let c124: T = self.jac[k][28usize];
-                let c125: T = self.obs[k][0usize];
-                let c126: T = self.obs[k][1usize];
-                let c127: T = self.obs[k][2usize];
-                let c128: T = self.obs[k][3usize];
-                let c129: T = self.obs[k][4usize];
-                let c130: T = reference.track[k][0usize];
-                let c131: T = reference.track[k][1usize];
-                let c132: T = reference.track[k][2usize];
-                let c133: T = c25 * c96;
-                let c134: T = c9 + c133;
-                let c135: T = c33 * c97;
-                let c136: T = c134 + c135;
-                let c137: T = c41 * c98;
-                let c138: T = c136 + c137;
-                let c139: T = c93 * c105;
-                let c140: T = c138 + c139;
-                let c141: T = c26 * c96;
-                let c142: T = c10 + c141;
-                let c143: T = c34 * c97;
-                let c144: T = c142 + c143;
-                let c145: T = c42 * c98;
-                let c146: T = c144 + c145;
-                let c147: T = c93 * c106;
-                let c148: T = c146 + c147;
-                let c149: T = c27 * c96;
-                let c150: T = c11 + c149;
-                let c151: T = c35 * c97;
-                let c152: T = c150 + c151;
-                let c153: T = c43 * c98;
-                let c154: T = c152 + c153;
-                let c155: T = c93 * c107;
-                let c156: T = c154 + c155;
-                let c157: T = c28 * c96;
-                let c158: T = c12 + c157;
-                let c159: T = c36 * c97;
-                let c160: T = c158 + c159;
-                let c161: T = c44 * c98;
-                let c162: T = c160 + c161;
-                let c163: T = c93 * c108;
-                let c164: T = c162 + c163;
-                let c165: T = c29 * c96;
-                let c166: T = c13 + c165;
-                let c167: T = c37 * c97;
-                let c168: T = c166 + c167;
-                let c169: T = c45 * c98;
-                let c170: T = c168 + c169;
-                let c171: T = c94 * c105;
-                let c172: T = c170 + c171;
-                let c173: T = c30 * c96;
-                let c174: T = c14 + c173;
-                let c175: T = c38 * c97;
-                let c176: T = c174 + c175;
-                let c177: T = c46 * c98;
-                let c178: T = c176 + c177;
-                let c179: T = c94 * c106;
-                let c180: T = c178 + c179;
-                let c181: T = c31 * c96;
-                let c182: T = c15 + c181;
-                let c183: T = c39 * c97;
-                let c184: T = c182 + c183;
-                let c185: T = c47 * c98;
-                let c186: T = c184 + c185;
-                let c187: T = c94 * c107;
-                let c188: T = c186 + c187;
-                let c189: T = c32 * c96;
-                let c190: T = c16 + c189;
-                let c191: T = c40 * c97;
-                let c192: T = c190 + c191;
-                let c193: T = c48 * c98;
-                let c194: T = c192 + c193;
-                let c195: T = c94 * c108;
-                let c196: T = c194 + c195;
-                let c197: T = c25 * c99;
-                let c198: T = c17 + c197;
-                let c199: T = c33 * c100;
-                let c200: T = c198 + c199;
-                let c201: T = c41 * c101;
-                let c202: T = c200 + c201;
-                let c203: T = c93 * c109;
-                let c204: T = c202 + c203;
-                let c205: T = c26 * c99;
-                let c206: T = c18 + c205;
-                let c207: T = c34 * c100;
-                let c208: T = c206 + c207;
-                let c209: T = c42 * c101;
-                let c210: T = c208 + c209;
-                let c211: T = c93 * c110;
-                let c212: T = c210 + c211;
-                let c213: T = c27 * c99;
-                let c214: T = c19 + c213;
-                let c215: T = c35 * c100;
-                let c216: T = c214 + c215;
-                let c217: T = c43 * c101;
-                let c218: T = c216 + c217;
-                let c219: T = c93 * c111;
-                let c220: T = c218 + c219;
-                let c221: T = c28 * c99;
-                let c222: T = c20 + c221;
-                let c223: T = c36 * c100;
-                let c224: T = c222 + c223;
-                let c225: T = c44 * c101;
-                let c226: T = c224 + c225;
-                let c227: T = c93 * c112;
-                let c228: T = c226 + c227;
-                let c229: T = c29 * c99;
-                let c230: T = c21 + c229;
-                let c231: T = c37 * c100;
-                let c232: T = c230 + c231;
-                let c233: T = c45 * c101;
-                let c234: T = c232 + c233;
-                let c235: T = c94 * c109;
-                let c236: T = c234 + c235;
-                let c237: T = c30 * c99;
-                let c238: T = c22 + c237;
-                let c239: T = c38 * c100;
-                let c240: T = c238 + c239;
-                let c241: T = c46 * c101;
-                let c242: T = c240 + c241;
-                let c243: T = c94 * c110;
-                let c244: T = c242 + c243;
-                let c245: T = c31 * c99;
-                let c246: T = c23 + c245;
-                let c247: T = c39 * c100;
-                let c248: T = c246 + c247;
-                let c249: T = c47 * c101;
-                let c250: T = c248 + c249;
-                let c251: T = c94 * c111;
-                let c252: T = c250 + c251;
-                let c253: T = c32 * c99;
-                let c254: T = c24 + c253;
-                let c255: T = c40 * c100;
-                let c256: T = c254 + c255;
-                let c257: T = c48 * c101;
-                let c258: T = c256 + c257;
-                let c259: T = c94 * c112;
-                let c260: T = c258 + c259;
-                let c261: T = c41 * c102;
-                let c262: T = c25 + c261;
-                let c263: T = c93 * c113;
-                let c264: T = c262 + c263;
-                let c265: T = c42 * c102;
-                let c266: T = c26 + c265;
-                let c267: T = c93 * c114;
-                let c268: T = c266 + c267;
-                let c269: T = c43 * c102;
-                let c270: T = c27 + c269;
-                let c271: T = c93 * c115;
-                let c272: T = c270 + c271;
-                let c273: T = c44 * c102;
-                let c274: T = c28 + c273;
-                let c275: T = c93 * c116;
-                let c276: T = c274 + c275;
-                let c277: T = c45 * c102;
-                let c278: T = c29 + c277;
-                let c279: T = c94 * c113;
-                let c280: T = c278 + c279;
-                let c281: T = c46 * c102;
-                let c282: T = c30 + c281;
-                let c283: T = c94 * c114;
-                let c284: T = c282 + c283;
-                let c285: T = c47 * c102;
-                let c286: T = c31 + c285;
-                let c287: T = c94 * c115;
-                let c288: T = c286 + c287;
-                let c289: T = c48 * c102;
-                let c290: T = c32 + c289;
-                let c291: T = c94 * c116;
-                let c292: T = c290 + c291;
-                let c293: T = c33 * c103;
-                let c294: T = c93 * c117;
-                let c295: T = c293 + c294;
-                let c296: T = c34 * c103;
-                let c297: T = c93 * c118;
-                let c298: T = c296 + c297;
-                let c299: T = c35 * c103;
-                let c300: T = c93 * c119;
-                let c301: T = c299 + c300;
-                let c302: T = c36 * c103;
-                let c303: T = c93 * c120;
-                let c304: T = c302 + c303;
-                let c305: T = c37 * c103;
-                let c306: T = c94 * c117;
-                let c307: T = c305 + c306;
-                let c308: T = c38 * c103;
-                let c309: T = c94 * c118;
-                let c310: T = c308 + c309;
-                let c311: T = c39 * c103;
-                let c312: T = c94 * c119;
-                let c313: T = c311 + c312;
-                let c314: T = c40 * c103;
-                let c315: T = c94 * c120;
-                let c316: T = c314 + c315;
-                let c317: T = c41 * c104;
-                let c318: T = c93 * c121;
-                let c319: T = c317 + c318;
-                let c320: T = c42 * c104;
-                let c321: T = c93 * c122;
-                let c322: T = c320 + c321;
-                let c323: T = c43 * c104;
-                let c324: T = c93 * c123;
-                let c325: T = c323 + c324;
-                let c326: T = c44 * c104;
-                let c327: T = c93 * c124;
-                let c328: T = c326 + c327;
-                let c329: T = c45 * c104;
-                let c330: T = c94 * c121;
-                let c331: T = c329 + c330;
-                let c332: T = c46 * c104;
-                let c333: T = c94 * c122;
-                let c334: T = c332 + c333;
-                let c335: T = c47 * c104;
-                let c336: T = c94 * c123;
-                let c337: T = c335 + c336;
-                let c338: T = c48 * c104;
-                let c339: T = c94 * c124;
-                let c340: T = c338 + c339;
-                let c389: T = c0 * c295;
-                let c390: T = c128 - c389;
-                let c391: T = c1 * c298;
-                let c392: T = c390 - c391;
-                let c393: T = c2 * c301;
-                let c394: T = c392 - c393;
-                let c395: T = c3 * c304;
-                let c396: T = c394 - c395;
-                let c397: T = c4 * c307;
-                let c398: T = c396 - c397;
-                let c399: T = c5 * c310;
-                let c400: T = c398 - c399;
-                let c401: T = c6 * c313;
-                let c402: T = c400 - c401;
-                let c403: T = c7 * c316;
-                let c404: T = c402 - c403;
-                let c405: T = c0 * c319;
-                let c406: T = c129 - c405;
-                let c407: T = c1 * c322;
-                let c408: T = c406 - c407;
-                let c409: T = c2 * c325;
-                let c410: T = c408 - c409;
-                let c411: T = c3 * c328;
-                let c412: T = c410 - c411;
-                let c413: T = c4 * c331;
-                let c414: T = c412 - c413;
-                let c415: T = c5 * c334;
-                let c416: T = c414 - c415;
-                let c417: T = c6 * c337;
-                let c418: T = c416 - c417;
-                let c419: T = c7 * c340;
-                let c420: T = c418 - c419;
-                let c421: T = c125 - c130;
-                let c423: T = c140 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                let c424: T = c421 * c423;
-                let c425: T = c85 + c424;
-                let c426: T = c140 * c423;
-                let c427: T = c49 + c426;
-                let c428: T = c148 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                let c429: T = c421 * c428;
-                let c430: T = c86 + c429;
-                let c431: T = c140 * c428;
-                let c432: T = c50 + c431;
-                let c433: T = c148 * c428;
-                let c434: T = c51 + c433;
-                let c435: T = c156 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                let c436: T = c421 * c435;
-                let c437: T = c87 + c436;
-                let c438: T = c140 * c435;
-                let c439: T = c52 + c438;
-                let c440: T = c148 * c435;
-                let c441: T = c53 + c440;
-                let c442: T = c156 * c435;
-                let c443: T = c54 + c442;
-                let c444: T = c164 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                let c445: T = c421 * c444;
-                let c446: T = c88 + c445;
-                let c447: T = c140 * c444;
-                let c448: T = c55 + c447;
-                let c449: T = c148 * c444;
-                let c450: T = c56 + c449;
-                let c451: T = c156 * c444;
-                let c452: T = c57 + c451;
-                let c453: T = c164 * c444;
-                let c454: T = c58 + c453;
-                let c455: T = c172 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                let c456: T = c421 * c455;
-                let c457: T = c89 + c456;
-                let c458: T = c140 * c455;
-                let c459: T = c59 + c458;
-                let c460: T = c148 * c455;
-                let c461: T = c60 + c460;
-                let c462: T = c156 * c455;
-                let c463: T = c61 + c462;
-                let c464: T = c164 * c455;
-                let c465: T = c62 + c464;
-                let c466: T = c172 * c455;
-                let c467: T = c63 + c466;
-                let c468: T = c180 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                let c469: T = c421 * c468;
-                let c470: T = c90 + c469;
-                let c471: T = c140 * c468;
-                let c472: T = c64 + c471;
-                let c473: T = c148 * c468;
-                let c474: T = c65 + c473;
-                let c475: T = c156 * c468;
-                let c476: T = c66 + c475;
-                let c477: T = c164 * c468;
-                let c478: T = c67 + c477;
-                let c479: T = c172 * c468;
-                let c480: T = c68 + c479;
-                let c481: T = c180 * c468;
-                let c482: T = c69 + c481;
-                let c483: T = c188 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                let c484: T = c421 * c483;
-                let c485: T = c91 + c484;
-                let c486: T = c140 * c483;
-                let c487: T = c70 + c486;
-                let c488: T = c148 * c483;
-                let c489: T = c71 + c488;
-                let c490: T = c156 * c483;
-                let c491: T = c72 + c490;
-                let c492: T = c164 * c483;
-                let c493: T = c73 + c492;
-                let c494: T = c172 * c483;
-                let c495: T = c74 + c494;
-                let c496: T = c180 * c483;
-                let c497: T = c75 + c496;
-                let c498: T = c188 * c483;
-                let c499: T = c76 + c498;
-                let c500: T = c196 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                let c501: T = c421 * c500;
-                let c502: T = c92 + c501;
-                let c503: T = c140 * c500;
-                let c504: T = c77 + c503;
-                let c505: T = c148 * c500;
-                let c506: T = c78 + c505;
-                let c507: T = c156 * c500;
-                let c508: T = c79 + c507;
-                let c509: T = c164 * c500;
-                let c510: T = c80 + c509;
-                let c511: T = c172 * c500;
-                let c512: T = c81 + c511;
-                let c513: T = c180 * c500;
-                let c514: T = c82 + c513;
-                let c515: T = c188 * c500;
-                let c516: T = c83 + c515;
-                let c517: T = c196 * c500;
-                let c518: T = c84 + c517;
-                let c519: T = c126 - c131;
-                let c520: T = c204 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                let c521: T = c519 * c520;
-                let c522: T = c425 + c521;
-                let c523: T = c204 * c520;
-                let c524: T = c427 + c523;
-                let c525: T = c212 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                let c526: T = c519 * c525;
-                let c527: T = c430 + c526;
-                let c528: T = c204 * c525;
-                let c529: T = c432 + c528;
-                let c530: T = c212 * c525;
-                let c531: T = c434 + c530;
-                let c532: T = c220 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                let c533: T = c519 * c532;
-                let c534: T = c437 + c533;
-                let c535: T = c204 * c532;
-                let c536: T = c439 + c535;
-                let c537: T = c212 * c532;
-                let c538: T = c441 + c537;
-                let c539: T = c220 * c532;
-                let c540: T = c443 + c539;
-                let c541: T = c228 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                let c542: T = c519 * c541;
-                let c543: T = c446 + c542;
-                let c544: T = c204 * c541;
-                let c545: T = c448 + c544;
-                let c546: T = c212 * c541;
-                let c547: T = c450 + c546;
-                let c548: T = c220 * c541;
-                let c549: T = c452 + c548;
-                let c550: T = c228 * c541;
-                let c551: T = c454 + c550;
-                let c552: T = c236 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                let c553: T = c519 * c552;
-                let c554: T = c457 + c553;
-                let c555: T = c204 * c552;
-                let c556: T = c459 + c555;
-                let c557: T = c212 * c552;
-                let c558: T = c461 + c557;
-                let c559: T = c220 * c552;
-                let c560: T = c463 + c559;
-                let c561: T = c228 * c552;
-                let c562: T = c465 + c561;
-                let c563: T = c236 * c552;
-                let c564: T = c467 + c563;
-                let c565: T = c244 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                let c566: T = c519 * c565;
-                let c567: T = c470 + c566;
-                let c568: T = c204 * c565;
-                let c569: T = c472 + c568;
-                let c570: T = c212 * c565;
-                let c571: T = c474 + c570;
-                let c572: T = c220 * c565;
-                let c573: T = c476 + c572;
-                let c574: T = c228 * c565;
-                let c575: T = c478 + c574;
-                let c576: T = c236 * c565;
-                let c577: T = c480 + c576;
-                let c578: T = c244 * c565;
-                let c579: T = c482 + c578;
-                let c580: T = c252 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                let c581: T = c519 * c580;
-                let c582: T = c485 + c581;
-                let c583: T = c204 * c580;
-                let c584: T = c487 + c583;
-                let c585: T = c212 * c580;
-                let c586: T = c489 + c585;
-                let c587: T = c220 * c580;
-                let c588: T = c491 + c587;
-                let c589: T = c228 * c580;
-                let c590: T = c493 + c589;
-                let c591: T = c236 * c580;
-                let c592: T = c495 + c591;
-                let c593: T = c244 * c580;
-                let c594: T = c497 + c593;
-                let c595: T = c252 * c580;
-                let c596: T = c499 + c595;
-                let c597: T = c260 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                let c598: T = c519 * c597;
-                let c599: T = c502 + c598;
-                let c600: T = c204 * c597;
-                let c601: T = c504 + c600;
-                let c602: T = c212 * c597;
-                let c603: T = c506 + c602;
-                let c604: T = c220 * c597;
-                let c605: T = c508 + c604;
-                let c606: T = c228 * c597;
-                let c607: T = c510 + c606;
-                let c608: T = c236 * c597;
-                let c609: T = c512 + c608;
-                let c610: T = c244 * c597;
-                let c611: T = c514 + c610;
-                let c612: T = c252 * c597;
-                let c613: T = c516 + c612;
-                let c614: T = c260 * c597;
-                let c615: T = c518 + c614;
-                let c616: T = c127 - c132;
-                let c618: T = c264 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c619: T = c616 * c618;
-                let c620: T = c522 + c619;
-                let c621: T = c264 * c618;
-                let c622: T = c524 + c621;
-                let c623: T = c268 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c624: T = c616 * c623;
-                let c625: T = c527 + c624;
-                let c626: T = c264 * c623;
-                let c627: T = c529 + c626;
-                let c628: T = c268 * c623;
-                let c629: T = c531 + c628;
-                let c630: T = c272 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c631: T = c616 * c630;
-                let c632: T = c534 + c631;
-                let c633: T = c264 * c630;
-                let c634: T = c536 + c633;
-                let c635: T = c268 * c630;
-                let c636: T = c538 + c635;
-                let c637: T = c272 * c630;
-                let c638: T = c540 + c637;
-                let c639: T = c276 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c640: T = c616 * c639;
-                let c641: T = c543 + c640;
-                let c642: T = c264 * c639;
-                let c643: T = c545 + c642;
-                let c644: T = c268 * c639;
-                let c645: T = c547 + c644;
-                let c646: T = c272 * c639;
-                let c647: T = c549 + c646;
-                let c648: T = c276 * c639;
-                let c649: T = c551 + c648;
-                let c650: T = c280 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c651: T = c616 * c650;
-                let c652: T = c554 + c651;
-                let c653: T = c264 * c650;
-                let c654: T = c556 + c653;
-                let c655: T = c268 * c650;
-                let c656: T = c558 + c655;
-                let c657: T = c272 * c650;
-                let c658: T = c560 + c657;
-                let c659: T = c276 * c650;
-                let c660: T = c562 + c659;
-                let c661: T = c280 * c650;
-                let c662: T = c564 + c661;
-                let c663: T = c284 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c664: T = c616 * c663;
-                let c665: T = c567 + c664;
-                let c666: T = c264 * c663;
-                let c667: T = c569 + c666;
-                let c668: T = c268 * c663;
-                let c669: T = c571 + c668;
-                let c670: T = c272 * c663;
-                let c671: T = c573 + c670;
-                let c672: T = c276 * c663;
-                let c673: T = c575 + c672;
-                let c674: T = c280 * c663;
-                let c675: T = c577 + c674;
-                let c676: T = c284 * c663;
-                let c677: T = c579 + c676;
-                let c678: T = c288 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c679: T = c616 * c678;
-                let c680: T = c582 + c679;
-                let c681: T = c264 * c678;
-                let c682: T = c584 + c681;
-                let c683: T = c268 * c678;
-                let c684: T = c586 + c683;
-                let c685: T = c272 * c678;
-                let c686: T = c588 + c685;
-                let c687: T = c276 * c678;
-                let c688: T = c590 + c687;
-                let c689: T = c280 * c678;
-                let c690: T = c592 + c689;
-                let c691: T = c284 * c678;
-                let c692: T = c594 + c691;
-                let c693: T = c288 * c678;
-                let c694: T = c596 + c693;
-                let c695: T = c292 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c696: T = c616 * c695;
-                let c697: T = c599 + c696;
-                let c698: T = c264 * c695;
-                let c699: T = c601 + c698;
-                let c700: T = c268 * c695;
-                let c701: T = c603 + c700;
-                let c702: T = c272 * c695;
-                let c703: T = c605 + c702;
-                let c704: T = c276 * c695;
-                let c705: T = c607 + c704;
-                let c706: T = c280 * c695;
-                let c707: T = c609 + c706;
-                let c708: T = c284 * c695;
-                let c709: T = c611 + c708;
-                let c710: T = c288 * c695;
-                let c711: T = c613 + c710;
-                let c712: T = c292 * c695;
-                let c713: T = c615 + c712;
+                let c96: T = self.jac[k][0];
+                let c97: T = self.jac[k][1];
+                let c98: T = self.jac[k][2];
+                let c99: T = self.jac[k][3];
+                let c100: T = self.jac[k][4];
+                let c101: T = self.jac[k][5];
+                let c102: T = self.jac[k][6];
+                let c103: T = self.jac[k][7];
+                let c104: T = self.jac[k][8];
+                let c105: T = self.jac[k][9];
+                let c106: T = self.jac[k][10];
+                let c107: T = self.jac[k][11];
+                let c108: T = self.jac[k][12];
+                let c109: T = self.jac[k][13];
+                let c110: T = self.jac[k][14];
+                let c111: T = self.jac[k][15];
+                let c112: T = self.jac[k][16];
+                let c113: T = self.jac[k][17];
+                let c114: T = self.jac[k][18];
+                let c115: T = self.jac[k][19];
+                let c116: T = self.jac[k][20];
+                let c117: T = self.jac[k][21];
+                let c118: T = self.jac[k][22];
+                let c119: T = self.jac[k][23];
+                let c120: T = self.jac[k][24];
+                let c121: T = self.jac[k][25];
+                let c122: T = self.jac[k][26];
+                let c123: T = self.jac[k][27];
+                let c124: T = self.jac[k][28];
+                let c140: T = self.sens[0][0] + c25 * c96 + c33 * c97 + c41 * c98
+                    + c93 * c105;
+                let c148: T = self.sens[0][1] + c26 * c96 + c34 * c97 + c42 * c98
+                    + c93 * c106;
+                let c156: T = self.sens[0][2] + c27 * c96 + c35 * c97 + c43 * c98
+                    + c93 * c107;
+                let c164: T = self.sens[0][3] + c28 * c96 + c36 * c97 + c44 * c98
+                    + c93 * c108;
+                let c172: T = self.sens[0][4] + c29 * c96 + c37 * c97 + c45 * c98
+                    + c94 * c105;
+                let c180: T = self.sens[0][5] + c30 * c96 + c38 * c97 + c46 * c98
+                    + c94 * c106;
+                let c188: T = self.sens[0][6] + c31 * c96 + c39 * c97 + c47 * c98
+                    + c94 * c107;
+                let c196: T = self.sens[0][7] + c32 * c96 + c40 * c97 + c48 * c98
+                    + c94 * c108;
+                let c204: T = self.sens[1][0] + c25 * c99 + c33 * c100 + c41 * c101
+                    + c93 * c109;
+                let c212: T = self.sens[1][1] + c26 * c99 + c34 * c100 + c42 * c101
+                    + c93 * c110;
+                let c220: T = self.sens[1][2] + c27 * c99 + c35 * c100 + c43 * c101
+                    + c93 * c111;
+                let c228: T = self.sens[1][3] + c28 * c99 + c36 * c100 + c44 * c101
+                    + c93 * c112;
+                let c236: T = self.sens[1][4] + c29 * c99 + c37 * c100 + c45 * c101
+                    + c94 * c109;
+                let c244: T = self.sens[1][5] + c30 * c99 + c38 * c100 + c46 * c101
+                    + c94 * c110;
+                let c252: T = self.sens[1][6] + c31 * c99 + c39 * c100 + c47 * c101
+                    + c94 * c111;
+                let c260: T = self.sens[1][7] + c32 * c99 + c40 * c100 + c48 * c101
+                    + c94 * c112;
+                let c264: T = c25 + c41 * c102 + c93 * c113;
+                let c268: T = c26 + c42 * c102 + c93 * c114;
+                let c272: T = c27 + c43 * c102 + c93 * c115;
+                let c276: T = c28 + c44 * c102 + c93 * c116;
+                let c280: T = c29 + c45 * c102 + c94 * c113;
+                let c284: T = c30 + c46 * c102 + c94 * c114;
+                let c288: T = c31 + c47 * c102 + c94 * c115;
+                let c292: T = c32 + c48 * c102 + c94 * c116;
+                let c295: T = c33 * c103 + c93 * c117;
+                let c298: T = c34 * c103 + c93 * c118;
+                let c301: T = c35 * c103 + c93 * c119;
+                let c304: T = c36 * c103 + c93 * c120;
+                let c307: T = c37 * c103 + c94 * c117;
+                let c310: T = c38 * c103 + c94 * c118;
+                let c313: T = c39 * c103 + c94 * c119;
+                let c316: T = c40 * c103 + c94 * c120;
+                let c319: T = c41 * c104 + c93 * c121;
+                let c322: T = c42 * c104 + c93 * c122;
+                let c325: T = c43 * c104 + c93 * c123;
+                let c328: T = c44 * c104 + c93 * c124;
+                let c331: T = c45 * c104 + c94 * c121;
+                let c334: T = c46 * c104 + c94 * c122;
+                let c337: T = c47 * c104 + c94 * c123;
+                let c340: T = c48 * c104 + c94 * c124;
+                let c404: T = self.obs[k][3] - c0 * c295 - c1 * c298 - c2 * c301
+                    - c3 * c304 - c4 * c307 - c5 * c310 - c6 * c313 - c7 * c316;
+                let c420: T = self.obs[k][4] - c0 * c319 - c1 * c322 - c2 * c325
+                    - c3 * c328 - c4 * c331 - c5 * c334 - c6 * c337 - c7 * c340;
+                let c421: T = self.obs[k][0] - reference.track[k][0];
+                let c423: T = c140 * T::constant(200.0);
+                let c428: T = c148 * T::constant(200.0);
+                let c435: T = c156 * T::constant(200.0);
+                let c444: T = c164 * T::constant(200.0);
+                let c455: T = c172 * T::constant(200.0);
+                let c468: T = c180 * T::constant(200.0);
+                let c483: T = c188 * T::constant(200.0);
+                let c500: T = c196 * T::constant(200.0);
+                let c519: T = self.obs[k][1] - reference.track[k][1];
+                let c520: T = c204 * T::constant(200.0);
+                let c525: T = c212 * T::constant(200.0);
+                let c532: T = c220 * T::constant(200.0);
+                let c541: T = c228 * T::constant(200.0);
+                let c552: T = c236 * T::constant(200.0);
+                let c565: T = c244 * T::constant(200.0);
+                let c580: T = c252 * T::constant(200.0);
+                let c597: T = c260 * T::constant(200.0);
+                let c616: T = self.obs[k][2] - reference.track[k][2];
+                let c618: T = c264 * T::constant(20.0);
+                let c620: T = self.gsum[0] + c421 * c423 + c519 * c520 + c616 * c618;
+                let c622: T = self.hsum[0][0] + c140 * c423 + c204 * c520 + c264 * c618;
+                let c623: T = c268 * T::constant(20.0);
+                let c625: T = self.gsum[1] + c421 * c428 + c519 * c525 + c616 * c623;
+                let c627: T = self.hsum[1][0] + c140 * c428 + c204 * c525 + c264 * c623;
+                let c629: T = self.hsum[1][1] + c148 * c428 + c212 * c525 + c268 * c623;
+                let c630: T = c272 * T::constant(20.0);
+                let c632: T = self.gsum[2] + c421 * c435 + c519 * c532 + c616 * c630;
+                let c634: T = self.hsum[2][0] + c140 * c435 + c204 * c532 + c264 * c630;
+                let c636: T = self.hsum[2][1] + c148 * c435 + c212 * c532 + c268 * c630;
+                let c638: T = self.hsum[2][2] + c156 * c435 + c220 * c532 + c272 * c630;
+                let c639: T = c276 * T::constant(20.0);
+                let c641: T = self.gsum[3] + c421 * c444 + c519 * c541 + c616 * c639;
+                let c643: T = self.hsum[3][0] + c140 * c444 + c204 * c541 + c264 * c639;
+                let c645: T = self.hsum[3][1] + c148 * c444 + c212 * c541 + c268 * c639;
+                let c647: T = self.hsum[3][2] + c156 * c444 + c220 * c541 + c272 * c639;
+                let c649: T = self.hsum[3][3] + c164 * c444 + c228 * c541 + c276 * c639;
+                let c650: T = c280 * T::constant(20.0);
+                let c652: T = self.gsum[4] + c421 * c455 + c519 * c552 + c616 * c650;
+                let c654: T = self.hsum[4][0] + c140 * c455 + c204 * c552 + c264 * c650;
+                let c656: T = self.hsum[4][1] + c148 * c455 + c212 * c552 + c268 * c650;
+                let c658: T = self.hsum[4][2] + c156 * c455 + c220 * c552 + c272 * c650;
+                let c660: T = self.hsum[4][3] + c164 * c455 + c228 * c552 + c276 * c650;
+                let c662: T = self.hsum[4][4] + c172 * c455 + c236 * c552 + c280 * c650;
+                let c663: T = c284 * T::constant(20.0);
+                let c665: T = self.gsum[5] + c421 * c468 + c519 * c565 + c616 * c663;
+                let c667: T = self.hsum[5][0] + c140 * c468 + c204 * c565 + c264 * c663;
+                let c669: T = self.hsum[5][1] + c148 * c468 + c212 * c565 + c268 * c663;
+                let c671: T = self.hsum[5][2] + c156 * c468 + c220 * c565 + c272 * c663;
+                let c673: T = self.hsum[5][3] + c164 * c468 + c228 * c565 + c276 * c663;
+                let c675: T = self.hsum[5][4] + c172 * c468 + c236 * c565 + c280 * c663;
+                let c677: T = self.hsum[5][5] + c180 * c468 + c244 * c565 + c284 * c663;
+                let c678: T = c288 * T::constant(20.0);
+                let c680: T = self.gsum[6] + c421 * c483 + c519 * c580 + c616 * c678;
+                let c682: T = self.hsum[6][0] + c140 * c483 + c204 * c580 + c264 * c678;
+                let c684: T = self.hsum[6][1] + c148 * c483 + c212 * c580 + c268 * c678;
+                let c686: T = self.hsum[6][2] + c156 * c483 + c220 * c580 + c272 * c678;
+                let c688: T = self.hsum[6][3] + c164 * c483 + c228 * c580 + c276 * c678;
+                let c690: T = self.hsum[6][4] + c172 * c483 + c236 * c580 + c280 * c678;
+                let c692: T = self.hsum[6][5] + c180 * c483 + c244 * c580 + c284 * c678;
+                let c694: T = self.hsum[6][6] + c188 * c483 + c252 * c580 + c288 * c678;
+                let c695: T = c292 * T::constant(20.0);
+                let c697: T = self.gsum[7] + c421 * c500 + c519 * c597 + c616 * c695;
+                let c699: T = self.hsum[7][0] + c140 * c500 + c204 * c597 + c264 * c695;
+                let c701: T = self.hsum[7][1] + c148 * c500 + c212 * c597 + c268 * c695;
+                let c703: T = self.hsum[7][2] + c156 * c500 + c220 * c597 + c272 * c695;
+                let c705: T = self.hsum[7][3] + c164 * c500 + c228 * c597 + c276 * c695;
+                let c707: T = self.hsum[7][4] + c172 * c500 + c236 * c597 + c280 * c695;
+                let c709: T = self.hsum[7][5] + c180 * c500 + c244 * c597 + c284 * c695;
+                let c711: T = self.hsum[7][6] + c188 * c500 + c252 * c597 + c288 * c695;
+                let c713: T = self.hsum[7][7] + c196 * c500 + c260 * c597 + c292 * c695;
                 self.sens[0usize][0usize] = c140;
                 self.sens[0usize][1usize] = c148;
                 self.sens[0usize][2usize] = c156;
@@ -5336,718 +3139,286 @@ for AsrTrackerRtiKernels<T> {
                 self.gsum[5usize] = c665;
                 self.gsum[6usize] = c680;
                 self.gsum[7usize] = c697;
-                qp.a[0usize + k][0usize] = c295;
-                qp.a[0usize + k][1usize] = c298;
-                qp.a[0usize + k][2usize] = c301;
-                qp.a[0usize + k][3usize] = c304;
-                qp.a[0usize + k][4usize] = c307;
-                qp.a[0usize + k][5usize] = c310;
-                qp.a[0usize + k][6usize] = c313;
-                qp.a[0usize + k][7usize] = c316;
-                self.offset[0usize + k] = c404;
-                qp.a[20usize + k][0usize] = c295;
-                qp.a[20usize + k][1usize] = c298;
-                qp.a[20usize + k][2usize] = c301;
-                qp.a[20usize + k][3usize] = c304;
-                qp.a[20usize + k][4usize] = c307;
-                qp.a[20usize + k][5usize] = c310;
-                qp.a[20usize + k][6usize] = c313;
-                qp.a[20usize + k][7usize] = c316;
-                self.offset[20usize + k] = c404;
-                qp.a[40usize + k][0usize] = c319;
-                qp.a[40usize + k][1usize] = c322;
-                qp.a[40usize + k][2usize] = c325;
-                qp.a[40usize + k][3usize] = c328;
-                qp.a[40usize + k][4usize] = c331;
-                qp.a[40usize + k][5usize] = c334;
-                qp.a[40usize + k][6usize] = c337;
-                qp.a[40usize + k][7usize] = c340;
-                self.offset[40usize + k] = c420;
-                qp.a[60usize + k][0usize] = c319;
-                qp.a[60usize + k][1usize] = c322;
-                qp.a[60usize + k][2usize] = c325;
-                qp.a[60usize + k][3usize] = c328;
-                qp.a[60usize + k][4usize] = c331;
-                qp.a[60usize + k][5usize] = c334;
-                qp.a[60usize + k][6usize] = c337;
-                qp.a[60usize + k][7usize] = c340;
-                self.offset[60usize + k] = c420;
+                qp.a[0 + k][0] = c295;
+                qp.a[0 + k][1] = c298;
+                qp.a[0 + k][2] = c301;
+                qp.a[0 + k][3] = c304;
+                qp.a[0 + k][4] = c307;
+                qp.a[0 + k][5] = c310;
+                qp.a[0 + k][6] = c313;
+                qp.a[0 + k][7] = c316;
+                self.offset[0 + k] = c404;
+                qp.a[20 + k][0] = c295;
+                qp.a[20 + k][1] = c298;
+                qp.a[20 + k][2] = c301;
+                qp.a[20 + k][3] = c304;
+                qp.a[20 + k][4] = c307;
+                qp.a[20 + k][5] = c310;
+                qp.a[20 + k][6] = c313;
+                qp.a[20 + k][7] = c316;
+                self.offset[20 + k] = c404;
+                qp.a[40 + k][0] = c319;
+                qp.a[40 + k][1] = c322;
+                qp.a[40 + k][2] = c325;
+                qp.a[40 + k][3] = c328;
+                qp.a[40 + k][4] = c331;
+                qp.a[40 + k][5] = c334;
+                qp.a[40 + k][6] = c337;
+                qp.a[40 + k][7] = c340;
+                self.offset[40 + k] = c420;
+                qp.a[60 + k][0] = c319;
+                qp.a[60 + k][1] = c322;
+                qp.a[60 + k][2] = c325;
+                qp.a[60 + k][3] = c328;
+                qp.a[60 + k][4] = c331;
+                qp.a[60 + k][5] = c334;
+                qp.a[60 + k][6] = c337;
+                qp.a[60 + k][7] = c340;
+                self.offset[60 + k] = c420;
             }
         }
         {
             let k: usize = 19usize;
             {
                 {
-                    let c0: T = moves[0usize][0usize];
-                    let c1: T = moves[0usize][1usize];
-                    let c2: T = moves[0usize][2usize];
-                    let c3: T = moves[0usize][3usize];
-                    let c4: T = moves[1usize][0usize];
-                    let c5: T = moves[1usize][1usize];
-                    let c6: T = moves[1usize][2usize];
-                    let c7: T = moves[1usize][3usize];
-                    let c9: T = self.sens[0usize][0usize];
-                    let c10: T = self.sens[0usize][1usize];
-                    let c11: T = self.sens[0usize][2usize];
-                    let c12: T = self.sens[0usize][3usize];
-                    let c13: T = self.sens[0usize][4usize];
-                    let c14: T = self.sens[0usize][5usize];
-                    let c15: T = self.sens[0usize][6usize];
-                    let c16: T = self.sens[0usize][7usize];
-                    let c17: T = self.sens[1usize][0usize];
-                    let c18: T = self.sens[1usize][1usize];
-                    let c19: T = self.sens[1usize][2usize];
-                    let c20: T = self.sens[1usize][3usize];
-                    let c21: T = self.sens[1usize][4usize];
-                    let c22: T = self.sens[1usize][5usize];
-                    let c23: T = self.sens[1usize][6usize];
-                    let c24: T = self.sens[1usize][7usize];
-                    let c25: T = self.sens[2usize][0usize];
-                    let c26: T = self.sens[2usize][1usize];
-                    let c27: T = self.sens[2usize][2usize];
-                    let c28: T = self.sens[2usize][3usize];
-                    let c29: T = self.sens[2usize][4usize];
-                    let c30: T = self.sens[2usize][5usize];
-                    let c31: T = self.sens[2usize][6usize];
-                    let c32: T = self.sens[2usize][7usize];
-                    let c33: T = self.sens[3usize][0usize];
-                    let c34: T = self.sens[3usize][1usize];
-                    let c35: T = self.sens[3usize][2usize];
-                    let c36: T = self.sens[3usize][3usize];
-                    let c37: T = self.sens[3usize][4usize];
-                    let c38: T = self.sens[3usize][5usize];
-                    let c39: T = self.sens[3usize][6usize];
-                    let c40: T = self.sens[3usize][7usize];
-                    let c41: T = self.sens[4usize][0usize];
-                    let c42: T = self.sens[4usize][1usize];
-                    let c43: T = self.sens[4usize][2usize];
-                    let c44: T = self.sens[4usize][3usize];
-                    let c45: T = self.sens[4usize][4usize];
-                    let c46: T = self.sens[4usize][5usize];
-                    let c47: T = self.sens[4usize][6usize];
-                    let c48: T = self.sens[4usize][7usize];
-                    let c49: T = self.hsum[0usize][0usize];
-                    let c50: T = self.hsum[1usize][0usize];
-                    let c51: T = self.hsum[1usize][1usize];
-                    let c52: T = self.hsum[2usize][0usize];
-                    let c53: T = self.hsum[2usize][1usize];
-                    let c54: T = self.hsum[2usize][2usize];
-                    let c55: T = self.hsum[3usize][0usize];
-                    let c56: T = self.hsum[3usize][1usize];
-                    let c57: T = self.hsum[3usize][2usize];
-                    let c58: T = self.hsum[3usize][3usize];
-                    let c59: T = self.hsum[4usize][0usize];
-                    let c60: T = self.hsum[4usize][1usize];
-                    let c61: T = self.hsum[4usize][2usize];
-                    let c62: T = self.hsum[4usize][3usize];
-                    let c63: T = self.hsum[4usize][4usize];
-                    let c64: T = self.hsum[5usize][0usize];
-                    let c65: T = self.hsum[5usize][1usize];
-                    let c66: T = self.hsum[5usize][2usize];
-                    let c67: T = self.hsum[5usize][3usize];
-                    let c68: T = self.hsum[5usize][4usize];
-                    let c69: T = self.hsum[5usize][5usize];
-                    let c70: T = self.hsum[6usize][0usize];
-                    let c71: T = self.hsum[6usize][1usize];
-                    let c72: T = self.hsum[6usize][2usize];
-                    let c73: T = self.hsum[6usize][3usize];
-                    let c74: T = self.hsum[6usize][4usize];
-                    let c75: T = self.hsum[6usize][5usize];
-                    let c76: T = self.hsum[6usize][6usize];
-                    let c77: T = self.hsum[7usize][0usize];
-                    let c78: T = self.hsum[7usize][1usize];
-                    let c79: T = self.hsum[7usize][2usize];
-                    let c80: T = self.hsum[7usize][3usize];
-                    let c81: T = self.hsum[7usize][4usize];
-                    let c82: T = self.hsum[7usize][5usize];
-                    let c83: T = self.hsum[7usize][6usize];
-                    let c84: T = self.hsum[7usize][7usize];
-                    let c85: T = self.gsum[0usize];
-                    let c86: T = self.gsum[1usize];
-                    let c87: T = self.gsum[2usize];
-                    let c88: T = self.gsum[3usize];
-                    let c89: T = self.gsum[4usize];
-                    let c90: T = self.gsum[5usize];
-                    let c91: T = self.gsum[6usize];
-                    let c92: T = self.gsum[7usize];
-                    let c93: T = if k.min(1usize) == 0usize {
+                    let c0: T = moves[0][0];
+                    let c1: T = moves[0][1];
+                    let c2: T = moves[0][2];
+                    let c3: T = moves[0][3];
+                    let c4: T = moves[1][0];
+                    let c5: T = moves[1][1];
+                    let c6: T = moves[1][2];
+                    let c7: T = moves[1][3];
+                    let c25: T = self.sens[2][0];
+                    let c26: T = self.sens[2][1];
+                    let c27: T = self.sens[2][2];
+                    let c28: T = self.sens[2][3];
+                    let c29: T = self.sens[2][4];
+                    let c30: T = self.sens[2][5];
+                    let c31: T = self.sens[2][6];
+                    let c32: T = self.sens[2][7];
+                    let c33: T = self.sens[3][0];
+                    let c34: T = self.sens[3][1];
+                    let c35: T = self.sens[3][2];
+                    let c36: T = self.sens[3][3];
+                    let c37: T = self.sens[3][4];
+                    let c38: T = self.sens[3][5];
+                    let c39: T = self.sens[3][6];
+                    let c40: T = self.sens[3][7];
+                    let c41: T = self.sens[4][0];
+                    let c42: T = self.sens[4][1];
+                    let c43: T = self.sens[4][2];
+                    let c44: T = self.sens[4][3];
+                    let c45: T = self.sens[4][4];
+                    let c46: T = self.sens[4][5];
+                    let c47: T = self.sens[4][6];
+                    let c48: T = self.sens[4][7];
+                    let c93: T = if k.min(1) == 0 {
                         <T as ::mpc_runtime::Real>::ONE
                     } else {
                         <T as ::mpc_runtime::Real>::ZERO
                     };
-                    let c94: T = if k.min(1usize) == 1usize {
+                    let c94: T = if k.min(1) == 1 {
                         <T as ::mpc_runtime::Real>::ONE
                     } else {
                         <T as ::mpc_runtime::Real>::ZERO
                     };
-                    let c96: T = self.jac[k][0usize];
-                    let c97: T = self.jac[k][1usize];
-                    let c98: T = self.jac[k][2usize];
-                    let c99: T = self.jac[k][3usize];
-                    let c100: T = self.jac[k][4usize];
-                    let c101: T = self.jac[k][5usize];
-                    let c102: T = self.jac[k][6usize];
-                    let c103: T = self.jac[k][7usize];
-                    let c104: T = self.jac[k][8usize];
-                    let c105: T = self.jac[k][9usize];
-                    let c106: T = self.jac[k][10usize];
-                    let c107: T = self.jac[k][11usize];
-                    let c108: T = self.jac[k][12usize];
-                    let c109: T = self.jac[k][13usize];
-                    let c110: T = self.jac[k][14usize];
-                    let c111: T = self.jac[k][15usize];
-                    let c112: T = self.jac[k][16usize];
-                    let c113: T = self.jac[k][17usize];
-                    let c114: T = self.jac[k][18usize];
-                    let c115: T = self.jac[k][19usize];
-                    let c116: T = self.jac[k][20usize];
-                    let c117: T = self.jac[k][21usize];
-                    let c118: T = self.jac[k][22usize];
-                    let c119: T = self.jac[k][23usize];
-                    let c120: T = self.jac[k][24usize];
-                    let c121: T = self.jac[k][25usize];
-                    let c122: T = self.jac[k][26usize];
-                    let c123: T = self.jac[k][27usize];
-                    let c124: T = self.jac[k][28usize];
-                    let c125: T = self.obs[k][0usize];
-                    let c126: T = self.obs[k][1usize];
-                    let c127: T = self.obs[k][2usize];
-                    let c128: T = self.obs[k][3usize];
-                    let c129: T = self.obs[k][4usize];
-                    let c130: T = reference.track[k][0usize];
-                    let c131: T = reference.track[k][1usize];
-                    let c132: T = reference.track[k][2usize];
-                    let c133: T = c25 * c96;
-                    let c134: T = c9 + c133;
-                    let c135: T = c33 * c97;
-                    let c136: T = c134 + c135;
-                    let c137: T = c41 * c98;
-                    let c138: T = c136 + c137;
-                    let c139: T = c93 * c105;
-                    let c140: T = c138 + c139;
-                    let c141: T = c26 * c96;
-                    let c142: T = c10 + c141;
-                    let c143: T = c34 * c97;
-                    let c144: T = c142 + c143;
-                    let c145: T = c42 * c98;
-                    let c146: T = c144 + c145;
-                    let c147: T = c93 * c106;
-                    let c148: T = c146 + c147;
-                    let c149: T = c27 * c96;
-                    let c150: T = c11 + c149;
-                    let c151: T = c35 * c97;
-                    let c152: T = c150 + c151;
-                    let c153: T = c43 * c98;
-                    let c154: T = c152 + c153;
-                    let c155: T = c93 * c107;
-                    let c156: T = c154 + c155;
-                    let c157: T = c28 * c96;
-                    let c158: T = c12 + c157;
-                    let c159: T = c36 * c97;
-                    let c160: T = c158 + c159;
-                    let c161: T = c44 * c98;
-                    let c162: T = c160 + c161;
-                    let c163: T = c93 * c108;
-                    let c164: T = c162 + c163;
-                    let c165: T = c29 * c96;
-                    let c166: T = c13 + c165;
-                    let c167: T = c37 * c97;
-                    let c168: T = c166 + c167;
-                    let c169: T = c45 * c98;
-                    let c170: T = c168 + c169;
-                    let c171: T = c94 * c105;
-                    let c172: T = c170 + c171;
-                    let c173: T = c30 * c96;
-                    let c174: T = c14 + c173;
-                    let c175: T = c38 * c97;
-                    let c176: T = c174 + c175;
-                    let c177: T = c46 * c98;
-                    let c178: T = c176 + c177;
-                    let c179: T = c94 * c106;
-                    let c180: T = c178 + c179;
-                    let c181: T = c31 * c96;
-                    let c182: T = c15 + c181;
-                    let c183: T = c39 * c97;
-                    let c184: T = c182 + c183;
-                    let c185: T = c47 * c98;
-                    let c186: T = c184 + c185;
-                    let c187: T = c94 * c107;
-                    let c188: T = c186 + c187;
-                    let c189: T = c32 * c96;
-                    let c190: T = c16 + c189;
-                    let c191: T = c40 * c97;
-                    let c192: T = c190 + c191;
-                    let c193: T = c48 * c98;
-                    let c194: T = c192 + c193;
-                    let c195: T = c94 * c108;
-                    let c196: T = c194 + c195;
-                    let c197: T = c25 * c99;
-                    let c198: T = c17 + c197;
-                    let c199: T = c33 * c100;
-                    let c200: T = c198 + c199;
-                    let c201: T = c41 * c101;
-                    let c202: T = c200 + c201;
-                    let c203: T = c93 * c109;
-                    let c204: T = c202 + c203;
-                    let c205: T = c26 * c99;
-                    let c206: T = c18 + c205;
-                    let c207: T = c34 * c100;
-                    let c208: T = c206 + c207;
-                    let c209: T = c42 * c101;
-                    let c210: T = c208 + c209;
-                    let c211: T = c93 * c110;
-                    let c212: T = c210 + c211;
-                    let c213: T = c27 * c99;
-                    let c214: T = c19 + c213;
-                    let c215: T = c35 * c100;
-                    let c216: T = c214 + c215;
-                    let c217: T = c43 * c101;
-                    let c218: T = c216 + c217;
-                    let c219: T = c93 * c111;
-                    let c220: T = c218 + c219;
-                    let c221: T = c28 * c99;
-                    let c222: T = c20 + c221;
-                    let c223: T = c36 * c100;
-                    let c224: T = c222 + c223;
-                    let c225: T = c44 * c101;
-                    let c226: T = c224 + c225;
-                    let c227: T = c93 * c112;
-                    let c228: T = c226 + c227;
-                    let c229: T = c29 * c99;
-                    let c230: T = c21 + c229;
-                    let c231: T = c37 * c100;
-                    let c232: T = c230 + c231;
-                    let c233: T = c45 * c101;
-                    let c234: T = c232 + c233;
-                    let c235: T = c94 * c109;
-                    let c236: T = c234 + c235;
-                    let c237: T = c30 * c99;
-                    let c238: T = c22 + c237;
-                    let c239: T = c38 * c100;
-                    let c240: T = c238 + c239;
-                    let c241: T = c46 * c101;
-                    let c242: T = c240 + c241;
-                    let c243: T = c94 * c110;
-                    let c244: T = c242 + c243;
-                    let c245: T = c31 * c99;
-                    let c246: T = c23 + c245;
-                    let c247: T = c39 * c100;
-                    let c248: T = c246 + c247;
-                    let c249: T = c47 * c101;
-                    let c250: T = c248 + c249;
-                    let c251: T = c94 * c111;
-                    let c252: T = c250 + c251;
-                    let c253: T = c32 * c99;
-                    let c254: T = c24 + c253;
-                    let c255: T = c40 * c100;
-                    let c256: T = c254 + c255;
-                    let c257: T = c48 * c101;
-                    let c258: T = c256 + c257;
-                    let c259: T = c94 * c112;
-                    let c260: T = c258 + c259;
-                    let c261: T = c41 * c102;
-                    let c262: T = c25 + c261;
-                    let c263: T = c93 * c113;
-                    let c264: T = c262 + c263;
-                    let c265: T = c42 * c102;
-                    let c266: T = c26 + c265;
-                    let c267: T = c93 * c114;
-                    let c268: T = c266 + c267;
-                    let c269: T = c43 * c102;
-                    let c270: T = c27 + c269;
-                    let c271: T = c93 * c115;
-                    let c272: T = c270 + c271;
-                    let c273: T = c44 * c102;
-                    let c274: T = c28 + c273;
-                    let c275: T = c93 * c116;
-                    let c276: T = c274 + c275;
-                    let c277: T = c45 * c102;
-                    let c278: T = c29 + c277;
-                    let c279: T = c94 * c113;
-                    let c280: T = c278 + c279;
-                    let c281: T = c46 * c102;
-                    let c282: T = c30 + c281;
-                    let c283: T = c94 * c114;
-                    let c284: T = c282 + c283;
-                    let c285: T = c47 * c102;
-                    let c286: T = c31 + c285;
-                    let c287: T = c94 * c115;
-                    let c288: T = c286 + c287;
-                    let c289: T = c48 * c102;
-                    let c290: T = c32 + c289;
-                    let c291: T = c94 * c116;
-                    let c292: T = c290 + c291;
-                    let c293: T = c33 * c103;
-                    let c294: T = c93 * c117;
-                    let c295: T = c293 + c294;
-                    let c296: T = c34 * c103;
-                    let c297: T = c93 * c118;
-                    let c298: T = c296 + c297;
-                    let c299: T = c35 * c103;
-                    let c300: T = c93 * c119;
-                    let c301: T = c299 + c300;
-                    let c302: T = c36 * c103;
-                    let c303: T = c93 * c120;
-                    let c304: T = c302 + c303;
-                    let c305: T = c37 * c103;
-                    let c306: T = c94 * c117;
-                    let c307: T = c305 + c306;
-                    let c308: T = c38 * c103;
-                    let c309: T = c94 * c118;
-                    let c310: T = c308 + c309;
-                    let c311: T = c39 * c103;
-                    let c312: T = c94 * c119;
-                    let c313: T = c311 + c312;
-                    let c314: T = c40 * c103;
-                    let c315: T = c94 * c120;
-                    let c316: T = c314 + c315;
-                    let c317: T = c41 * c104;
-                    let c318: T = c93 * c121;
-                    let c319: T = c317 + c318;
-                    let c320: T = c42 * c104;
-                    let c321: T = c93 * c122;
-                    let c322: T = c320 + c321;
-                    let c323: T = c43 * c104;
-                    let c324: T = c93 * c123;
-                    let c325: T = c323 + c324;
-                    let c326: T = c44 * c104;
-                    let c327: T = c93 * c124;
-                    let c328: T = c326 + c327;
-                    let c329: T = c45 * c104;
-                    let c330: T = c94 * c121;
-                    let c331: T = c329 + c330;
-                    let c332: T = c46 * c104;
-                    let c333: T = c94 * c122;
-                    let c334: T = c332 + c333;
-                    let c335: T = c47 * c104;
-                    let c336: T = c94 * c123;
-                    let c337: T = c335 + c336;
-                    let c338: T = c48 * c104;
-                    let c339: T = c94 * c124;
-                    let c340: T = c338 + c339;
-                    let c389: T = c0 * c295;
-                    let c390: T = c128 - c389;
-                    let c391: T = c1 * c298;
-                    let c392: T = c390 - c391;
-                    let c393: T = c2 * c301;
-                    let c394: T = c392 - c393;
-                    let c395: T = c3 * c304;
-                    let c396: T = c394 - c395;
-                    let c397: T = c4 * c307;
-                    let c398: T = c396 - c397;
-                    let c399: T = c5 * c310;
-                    let c400: T = c398 - c399;
-                    let c401: T = c6 * c313;
-                    let c402: T = c400 - c401;
-                    let c403: T = c7 * c316;
-                    let c404: T = c402 - c403;
-                    let c405: T = c0 * c319;
-                    let c406: T = c129 - c405;
-                    let c407: T = c1 * c322;
-                    let c408: T = c406 - c407;
-                    let c409: T = c2 * c325;
-                    let c410: T = c408 - c409;
-                    let c411: T = c3 * c328;
-                    let c412: T = c410 - c411;
-                    let c413: T = c4 * c331;
-                    let c414: T = c412 - c413;
-                    let c415: T = c5 * c334;
-                    let c416: T = c414 - c415;
-                    let c417: T = c6 * c337;
-                    let c418: T = c416 - c417;
-                    let c419: T = c7 * c340;
-                    let c420: T = c418 - c419;
-                    let c421: T = c125 - c130;
-                    let c423: T = c140 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                    let c424: T = c421 * c423;
-                    let c425: T = c85 + c424;
-                    let c426: T = c140 * c423;
-                    let c427: T = c49 + c426;
-                    let c428: T = c148 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                    let c429: T = c421 * c428;
-                    let c430: T = c86 + c429;
-                    let c431: T = c140 * c428;
-                    let c432: T = c50 + c431;
-                    let c433: T = c148 * c428;
-                    let c434: T = c51 + c433;
-                    let c435: T = c156 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                    let c436: T = c421 * c435;
-                    let c437: T = c87 + c436;
-                    let c438: T = c140 * c435;
-                    let c439: T = c52 + c438;
-                    let c440: T = c148 * c435;
-                    let c441: T = c53 + c440;
-                    let c442: T = c156 * c435;
-                    let c443: T = c54 + c442;
-                    let c444: T = c164 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                    let c445: T = c421 * c444;
-                    let c446: T = c88 + c445;
-                    let c447: T = c140 * c444;
-                    let c448: T = c55 + c447;
-                    let c449: T = c148 * c444;
-                    let c450: T = c56 + c449;
-                    let c451: T = c156 * c444;
-                    let c452: T = c57 + c451;
-                    let c453: T = c164 * c444;
-                    let c454: T = c58 + c453;
-                    let c455: T = c172 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                    let c456: T = c421 * c455;
-                    let c457: T = c89 + c456;
-                    let c458: T = c140 * c455;
-                    let c459: T = c59 + c458;
-                    let c460: T = c148 * c455;
-                    let c461: T = c60 + c460;
-                    let c462: T = c156 * c455;
-                    let c463: T = c61 + c462;
-                    let c464: T = c164 * c455;
-                    let c465: T = c62 + c464;
-                    let c466: T = c172 * c455;
-                    let c467: T = c63 + c466;
-                    let c468: T = c180 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                    let c469: T = c421 * c468;
-                    let c470: T = c90 + c469;
-                    let c471: T = c140 * c468;
-                    let c472: T = c64 + c471;
-                    let c473: T = c148 * c468;
-                    let c474: T = c65 + c473;
-                    let c475: T = c156 * c468;
-                    let c476: T = c66 + c475;
-                    let c477: T = c164 * c468;
-                    let c478: T = c67 + c477;
-                    let c479: T = c172 * c468;
-                    let c480: T = c68 + c479;
-                    let c481: T = c180 * c468;
-                    let c482: T = c69 + c481;
-                    let c483: T = c188 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                    let c484: T = c421 * c483;
-                    let c485: T = c91 + c484;
-                    let c486: T = c140 * c483;
-                    let c487: T = c70 + c486;
-                    let c488: T = c148 * c483;
-                    let c489: T = c71 + c488;
-                    let c490: T = c156 * c483;
-                    let c491: T = c72 + c490;
-                    let c492: T = c164 * c483;
-                    let c493: T = c73 + c492;
-                    let c494: T = c172 * c483;
-                    let c495: T = c74 + c494;
-                    let c496: T = c180 * c483;
-                    let c497: T = c75 + c496;
-                    let c498: T = c188 * c483;
-                    let c499: T = c76 + c498;
-                    let c500: T = c196 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                    let c501: T = c421 * c500;
-                    let c502: T = c92 + c501;
-                    let c503: T = c140 * c500;
-                    let c504: T = c77 + c503;
-                    let c505: T = c148 * c500;
-                    let c506: T = c78 + c505;
-                    let c507: T = c156 * c500;
-                    let c508: T = c79 + c507;
-                    let c509: T = c164 * c500;
-                    let c510: T = c80 + c509;
-                    let c511: T = c172 * c500;
-                    let c512: T = c81 + c511;
-                    let c513: T = c180 * c500;
-                    let c514: T = c82 + c513;
-                    let c515: T = c188 * c500;
-                    let c516: T = c83 + c515;
-                    let c517: T = c196 * c500;
-                    let c518: T = c84 + c517;
-                    let c519: T = c126 - c131;
-                    let c520: T = c204 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                    let c521: T = c519 * c520;
-                    let c522: T = c425 + c521;
-                    let c523: T = c204 * c520;
-                    let c524: T = c427 + c523;
-                    let c525: T = c212 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                    let c526: T = c519 * c525;
-                    let c527: T = c430 + c526;
-                    let c528: T = c204 * c525;
-                    let c529: T = c432 + c528;
-                    let c530: T = c212 * c525;
-                    let c531: T = c434 + c530;
-                    let c532: T = c220 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                    let c533: T = c519 * c532;
-                    let c534: T = c437 + c533;
-                    let c535: T = c204 * c532;
-                    let c536: T = c439 + c535;
-                    let c537: T = c212 * c532;
-                    let c538: T = c441 + c537;
-                    let c539: T = c220 * c532;
-                    let c540: T = c443 + c539;
-                    let c541: T = c228 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                    let c542: T = c519 * c541;
-                    let c543: T = c446 + c542;
-                    let c544: T = c204 * c541;
-                    let c545: T = c448 + c544;
-                    let c546: T = c212 * c541;
-                    let c547: T = c450 + c546;
-                    let c548: T = c220 * c541;
-                    let c549: T = c452 + c548;
-                    let c550: T = c228 * c541;
-                    let c551: T = c454 + c550;
-                    let c552: T = c236 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                    let c553: T = c519 * c552;
-                    let c554: T = c457 + c553;
-                    let c555: T = c204 * c552;
-                    let c556: T = c459 + c555;
-                    let c557: T = c212 * c552;
-                    let c558: T = c461 + c557;
-                    let c559: T = c220 * c552;
-                    let c560: T = c463 + c559;
-                    let c561: T = c228 * c552;
-                    let c562: T = c465 + c561;
-                    let c563: T = c236 * c552;
-                    let c564: T = c467 + c563;
-                    let c565: T = c244 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                    let c566: T = c519 * c565;
-                    let c567: T = c470 + c566;
-                    let c568: T = c204 * c565;
-                    let c569: T = c472 + c568;
-                    let c570: T = c212 * c565;
-                    let c571: T = c474 + c570;
-                    let c572: T = c220 * c565;
-                    let c573: T = c476 + c572;
-                    let c574: T = c228 * c565;
-                    let c575: T = c478 + c574;
-                    let c576: T = c236 * c565;
-                    let c577: T = c480 + c576;
-                    let c578: T = c244 * c565;
-                    let c579: T = c482 + c578;
-                    let c580: T = c252 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                    let c581: T = c519 * c580;
-                    let c582: T = c485 + c581;
-                    let c583: T = c204 * c580;
-                    let c584: T = c487 + c583;
-                    let c585: T = c212 * c580;
-                    let c586: T = c489 + c585;
-                    let c587: T = c220 * c580;
-                    let c588: T = c491 + c587;
-                    let c589: T = c228 * c580;
-                    let c590: T = c493 + c589;
-                    let c591: T = c236 * c580;
-                    let c592: T = c495 + c591;
-                    let c593: T = c244 * c580;
-                    let c594: T = c497 + c593;
-                    let c595: T = c252 * c580;
-                    let c596: T = c499 + c595;
-                    let c597: T = c260 * <T as ::mpc_runtime::Scalar>::constant(200.0);
-                    let c598: T = c519 * c597;
-                    let c599: T = c502 + c598;
-                    let c600: T = c204 * c597;
-                    let c601: T = c504 + c600;
-                    let c602: T = c212 * c597;
-                    let c603: T = c506 + c602;
-                    let c604: T = c220 * c597;
-                    let c605: T = c508 + c604;
-                    let c606: T = c228 * c597;
-                    let c607: T = c510 + c606;
-                    let c608: T = c236 * c597;
-                    let c609: T = c512 + c608;
-                    let c610: T = c244 * c597;
-                    let c611: T = c514 + c610;
-                    let c612: T = c252 * c597;
-                    let c613: T = c516 + c612;
-                    let c614: T = c260 * c597;
-                    let c615: T = c518 + c614;
-                    let c616: T = c127 - c132;
-                    let c618: T = c264 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c619: T = c616 * c618;
-                    let c620: T = c522 + c619;
-                    let c621: T = c264 * c618;
-                    let c622: T = c524 + c621;
-                    let c623: T = c268 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c624: T = c616 * c623;
-                    let c625: T = c527 + c624;
-                    let c626: T = c264 * c623;
-                    let c627: T = c529 + c626;
-                    let c628: T = c268 * c623;
-                    let c629: T = c531 + c628;
-                    let c630: T = c272 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c631: T = c616 * c630;
-                    let c632: T = c534 + c631;
-                    let c633: T = c264 * c630;
-                    let c634: T = c536 + c633;
-                    let c635: T = c268 * c630;
-                    let c636: T = c538 + c635;
-                    let c637: T = c272 * c630;
-                    let c638: T = c540 + c637;
-                    let c639: T = c276 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c640: T = c616 * c639;
-                    let c641: T = c543 + c640;
-                    let c642: T = c264 * c639;
-                    let c643: T = c545 + c642;
-                    let c644: T = c268 * c639;
-                    let c645: T = c547 + c644;
-                    let c646: T = c272 * c639;
-                    let c647: T = c549 + c646;
-                    let c648: T = c276 * c639;
-                    let c649: T = c551 + c648;
-                    let c650: T = c280 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c651: T = c616 * c650;
-                    let c652: T = c554 + c651;
-                    let c653: T = c264 * c650;
-                    let c654: T = c556 + c653;
-                    let c655: T = c268 * c650;
-                    let c656: T = c558 + c655;
-                    let c657: T = c272 * c650;
-                    let c658: T = c560 + c657;
-                    let c659: T = c276 * c650;
-                    let c660: T = c562 + c659;
-                    let c661: T = c280 * c650;
-                    let c662: T = c564 + c661;
-                    let c663: T = c284 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c664: T = c616 * c663;
-                    let c665: T = c567 + c664;
-                    let c666: T = c264 * c663;
-                    let c667: T = c569 + c666;
-                    let c668: T = c268 * c663;
-                    let c669: T = c571 + c668;
-                    let c670: T = c272 * c663;
-                    let c671: T = c573 + c670;
-                    let c672: T = c276 * c663;
-                    let c673: T = c575 + c672;
-                    let c674: T = c280 * c663;
-                    let c675: T = c577 + c674;
-                    let c676: T = c284 * c663;
-                    let c677: T = c579 + c676;
-                    let c678: T = c288 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c679: T = c616 * c678;
-                    let c680: T = c582 + c679;
-                    let c681: T = c264 * c678;
-                    let c682: T = c584 + c681;
-                    let c683: T = c268 * c678;
-                    let c684: T = c586 + c683;
-                    let c685: T = c272 * c678;
-                    let c686: T = c588 + c685;
-                    let c687: T = c276 * c678;
-                    let c688: T = c590 + c687;
-                    let c689: T = c280 * c678;
-                    let c690: T = c592 + c689;
-                    let c691: T = c284 * c678;
-                    let c692: T = c594 + c691;
-                    let c693: T = c288 * c678;
-                    let c694: T = c596 + c693;
-                    let c695: T = c292 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c696: T = c616 * c695;
-                    let c697: T = c599 + c696;
-                    let c698: T = c264 * c695;
-                    let c699: T = c601 + c698;
-                    let c700: T = c268 * c695;
-                    let c701: T = c603 + c700;
-                    let c702: T = c272 * c695;
-                    let c703: T = c605 + c702;
-                    let c704: T = c276 * c695;
-                    let c705: T = c607 + c704;
-                    let c706: T = c280 * c695;
-                    let c707: T = c609 + c706;
-                    let c708: T = c284 * c695;
-                    let c709: T = c611 + c708;
-                    let c710: T = c288 * c695;
-                    let c711: T = c613 + c710;
-                    let c712: T = c292 * c695;
-                    let c713: T = c615 + c712;
+                    let c96: T = self.jac[k][0];
+                    let c97: T = self.jac[k][1];
+                    let c98: T = self.jac[k][2];
+                    let c99: T = self.jac[k][3];
+                    let c100: T = self.jac[k][4];
+                    let c101: T = self.jac[k][5];
+                    let c102: T = self.jac[k][6];
+                    let c103: T = self.jac[k][7];
+                    let c104: T = self.jac[k][8];
+                    let c105: T = self.jac[k][9];
+                    let c106: T = self.jac[k][10];
+                    let c107: T = self.jac[k][11];
+                    let c108: T = self.jac[k][12];
+                    let c109: T = self.jac[k][13];
+                    let c110: T = self.jac[k][14];
+                    let c111: T = self.jac[k][15];
+                    let c112: T = self.jac[k][16];
+                    let c113: T = self.jac[k][17];
+                    let c114: T = self.jac[k][18];
+                    let c115: T = self.jac[k][19];
+                    let c116: T = self.jac[k][20];
+                    let c117: T = self.jac[k][21];
+                    let c118: T = self.jac[k][22];
+                    let c119: T = self.jac[k][23];
+                    let c120: T = self.jac[k][24];
+                    let c121: T = self.jac[k][25];
+                    let c122: T = self.jac[k][26];
+                    let c123: T = self.jac[k][27];
+                    let c124: T = self.jac[k][28];
+                    let c140: T = self.sens[0][0] + c25 * c96 + c33 * c97 + c41 * c98
+                        + c93 * c105;
+                    let c148: T = self.sens[0][1] + c26 * c96 + c34 * c97 + c42 * c98
+                        + c93 * c106;
+                    let c156: T = self.sens[0][2] + c27 * c96 + c35 * c97 + c43 * c98
+                        + c93 * c107;
+                    let c164: T = self.sens[0][3] + c28 * c96 + c36 * c97 + c44 * c98
+                        + c93 * c108;
+                    let c172: T = self.sens[0][4] + c29 * c96 + c37 * c97 + c45 * c98
+                        + c94 * c105;
+                    let c180: T = self.sens[0][5] + c30 * c96 + c38 * c97 + c46 * c98
+                        + c94 * c106;
+                    let c188: T = self.sens[0][6] + c31 * c96 + c39 * c97 + c47 * c98
+                        + c94 * c107;
+                    let c196: T = self.sens[0][7] + c32 * c96 + c40 * c97 + c48 * c98
+                        + c94 * c108;
+                    let c204: T = self.sens[1][0] + c25 * c99 + c33 * c100 + c41 * c101
+                        + c93 * c109;
+                    let c212: T = self.sens[1][1] + c26 * c99 + c34 * c100 + c42 * c101
+                        + c93 * c110;
+                    let c220: T = self.sens[1][2] + c27 * c99 + c35 * c100 + c43 * c101
+                        + c93 * c111;
+                    let c228: T = self.sens[1][3] + c28 * c99 + c36 * c100 + c44 * c101
+                        + c93 * c112;
+                    let c236: T = self.sens[1][4] + c29 * c99 + c37 * c100 + c45 * c101
+                        + c94 * c109;
+                    let c244: T = self.sens[1][5] + c30 * c99 + c38 * c100 + c46 * c101
+                        + c94 * c110;
+                    let c252: T = self.sens[1][6] + c31 * c99 + c39 * c100 + c47 * c101
+                        + c94 * c111;
+                    let c260: T = self.sens[1][7] + c32 * c99 + c40 * c100 + c48 * c101
+                        + c94 * c112;
+                    let c264: T = c25 + c41 * c102 + c93 * c113;
+                    let c268: T = c26 + c42 * c102 + c93 * c114;
+                    let c272: T = c27 + c43 * c102 + c93 * c115;
+                    let c276: T = c28 + c44 * c102 + c93 * c116;
+                    let c280: T = c29 + c45 * c102 + c94 * c113;
+                    let c284: T = c30 + c46 * c102 + c94 * c114;
+                    let c288: T = c31 + c47 * c102 + c94 * c115;
+                    let c292: T = c32 + c48 * c102 + c94 * c116;
+                    let c295: T = c33 * c103 + c93 * c117;
+                    let c298: T = c34 * c103 + c93 * c118;
+                    let c301: T = c35 * c103 + c93 * c119;
+                    let c304: T = c36 * c103 + c93 * c120;
+                    let c307: T = c37 * c103 + c94 * c117;
+                    let c310: T = c38 * c103 + c94 * c118;
+                    let c313: T = c39 * c103 + c94 * c119;
+                    let c316: T = c40 * c103 + c94 * c120;
+                    let c319: T = c41 * c104 + c93 * c121;
+                    let c322: T = c42 * c104 + c93 * c122;
+                    let c325: T = c43 * c104 + c93 * c123;
+                    let c328: T = c44 * c104 + c93 * c124;
+                    let c331: T = c45 * c104 + c94 * c121;
+                    let c334: T = c46 * c104 + c94 * c122;
+                    let c337: T = c47 * c104 + c94 * c123;
+                    let c340: T = c48 * c104 + c94 * c124;
+                    let c404: T = self.obs[k][3] - c0 * c295 - c1 * c298 - c2 * c301
+                        - c3 * c304 - c4 * c307 - c5 * c310 - c6 * c313 - c7 * c316;
+                    let c420: T = self.obs[k][4] - c0 * c319 - c1 * c322 - c2 * c325
+                        - c3 * c328 - c4 * c331 - c5 * c334 - c6 * c337 - c7 * c340;
+                    let c421: T = self.obs[k][0] - reference.track[k][0];
+                    let c423: T = c140 * T::constant(200.0);
+                    let c428: T = c148 * T::constant(200.0);
+                    let c435: T = c156 * T::constant(200.0);
+                    let c444: T = c164 * T::constant(200.0);
+                    let c455: T = c172 * T::constant(200.0);
+                    let c468: T = c180 * T::constant(200.0);
+                    let c483: T = c188 * T::constant(200.0);
+                    let c500: T = c196 * T::constant(200.0);
+                    let c519: T = self.obs[k][1] - reference.track[k][1];
+                    let c520: T = c204 * T::constant(200.0);
+                    let c525: T = c212 * T::constant(200.0);
+                    let c532: T = c220 * T::constant(200.0);
+                    let c541: T = c228 * T::constant(200.0);
+                    let c552: T = c236 * T::constant(200.0);
+                    let c565: T = c244 * T::constant(200.0);
+                    let c580: T = c252 * T::constant(200.0);
+                    let c597: T = c260 * T::constant(200.0);
+                    let c616: T = self.obs[k][2] - reference.track[k][2];
+                    let c618: T = c264 * T::constant(20.0);
+                    let c620: T = self.gsum[0] + c421 * c423 + c519 * c520 + c616 * c618;
+                    let c622: T = self.hsum[0][0] + c140 * c423 + c204 * c520
+                        + c264 * c618;
+                    let c623: T = c268 * T::constant(20.0);
+                    let c625: T = self.gsum[1] + c421 * c428 + c519 * c525 + c616 * c623;
+                    let c627: T = self.hsum[1][0] + c140 * c428 + c204 * c525
+                        + c264 * c623;
+                    let c629: T = self.hsum[1][1] + c148 * c428 + c212 * c525
+                        + c268 * c623;
+                    let c630: T = c272 * T::constant(20.0);
+                    let c632: T = self.gsum[2] + c421 * c435 + c519 * c532 + c616 * c630;
+                    let c634: T = self.hsum[2][0] + c140 * c435 + c204 * c532
+                        + c264 * c630;
+                    let c636: T = self.hsum[2][1] + c148 * c435 + c212 * c532
+                        + c268 * c630;
+                    let c638: T = self.hsum[2][2] + c156 * c435 + c220 * c532
+                        + c272 * c630;
+                    let c639: T = c276 * T::constant(20.0);
+                    let c641: T = self.gsum[3] + c421 * c444 + c519 * c541 + c616 * c639;
+                    let c643: T = self.hsum[3][0] + c140 * c444 + c204 * c541
+                        + c264 * c639;
+                    let c645: T = self.hsum[3][1] + c148 * c444 + c212 * c541
+                        + c268 * c639;
+                    let c647: T = self.hsum[3][2] + c156 * c444 + c220 * c541
+                        + c272 * c639;
+                    let c649: T = self.hsum[3][3] + c164 * c444 + c228 * c541
+                        + c276 * c639;
+                    let c650: T = c280 * T::constant(20.0);
+                    let c652: T = self.gsum[4] + c421 * c455 + c519 * c552 + c616 * c650;
+                    let c654: T = self.hsum[4][0] + c140 * c455 + c204 * c552
+                        + c264 * c650;
+                    let c656: T = self.hsum[4][1] + c148 * c455 + c212 * c552
+                        + c268 * c650;
+                    let c658: T = self.hsum[4][2] + c156 * c455 + c220 * c552
+                        + c272 * c650;
+                    let c660: T = self.hsum[4][3] + c164 * c455 + c228 * c552
+                        + c276 * c650;
+                    let c662: T = self.hsum[4][4] + c172 * c455 + c236 * c552
+                        + c280 * c650;
+                    let c663: T = c284 * T::constant(20.0);
+                    let c665: T = self.gsum[5] + c421 * c468 + c519 * c565 + c616 * c663;
+                    let c667: T = self.hsum[5][0] + c140 * c468 + c204 * c565
+                        + c264 * c663;
+                    let c669: T = self.hsum[5][1] + c148 * c468 + c212 * c565
+                        + c268 * c663;
+                    let c671: T = self.hsum[5][2] + c156 * c468 + c220 * c565
+                        + c272 * c663;
+                    let c673: T = self.hsum[5][3] + c164 * c468 + c228 * c565
+                        + c276 * c663;
+                    let c675: T = self.hsum[5][4] + c172 * c468 + c236 * c565
+                        + c280 * c663;
+                    let c677: T = self.hsum[5][5] + c180 * c468 + c244 * c565
+                        + c284 * c663;
+                    let c678: T = c288 * T::constant(20.0);
+                    let c680: T = self.gsum[6] + c421 * c483 + c519 * c580 + c616 * c678;
+                    let c682: T = self.hsum[6][0] + c140 * c483 + c204 * c580
+                        + c264 * c678;
+                    let c684: T = self.hsum[6][1] + c148 * c483 + c212 * c580
+                        + c268 * c678;
+                    let c686: T = self.hsum[6][2] + c156 * c483 + c220 * c580
+                        + c272 * c678;
+                    let c688: T = self.hsum[6][3] + c164 * c483 + c228 * c580
+                        + c276 * c678;
+                    let c690: T = self.hsum[6][4] + c172 * c483 + c236 * c580
+                        + c280 * c678;
+                    let c692: T = self.hsum[6][5] + c180 * c483 + c244 * c580
+                        + c284 * c678;
+                    let c694: T = self.hsum[6][6] + c188 * c483 + c252 * c580
+                        + c288 * c678;
+                    let c695: T = c292 * T::constant(20.0);
+                    let c697: T = self.gsum[7] + c421 * c500 + c519 * c597 + c616 * c695;
+                    let c699: T = self.hsum[7][0] + c140 * c500 + c204 * c597
+                        + c264 * c695;
+                    let c701: T = self.hsum[7][1] + c148 * c500 + c212 * c597
+                        + c268 * c695;
+                    let c703: T = self.hsum[7][2] + c156 * c500 + c220 * c597
+                        + c272 * c695;
+                    let c705: T = self.hsum[7][3] + c164 * c500 + c228 * c597
+                        + c276 * c695;
+                    let c707: T = self.hsum[7][4] + c172 * c500 + c236 * c597
+                        + c280 * c695;
+                    let c709: T = self.hsum[7][5] + c180 * c500 + c244 * c597
+                        + c284 * c695;
+                    let c711: T = self.hsum[7][6] + c188 * c500 + c252 * c597
+                        + c288 * c695;
+                    let c713: T = self.hsum[7][7] + c196 * c500 + c260 * c597
+                        + c292 * c695;
                     self.sens[0usize][0usize] = c140;
                     self.sens[0usize][1usize] = c148;
                     self.sens[0usize][2usize] = c156;
@@ -6132,42 +3503,42 @@ for AsrTrackerRtiKernels<T> {
                     self.gsum[5usize] = c665;
                     self.gsum[6usize] = c680;
                     self.gsum[7usize] = c697;
-                    qp.a[0usize + k][0usize] = c295;
-                    qp.a[0usize + k][1usize] = c298;
-                    qp.a[0usize + k][2usize] = c301;
-                    qp.a[0usize + k][3usize] = c304;
-                    qp.a[0usize + k][4usize] = c307;
-                    qp.a[0usize + k][5usize] = c310;
-                    qp.a[0usize + k][6usize] = c313;
-                    qp.a[0usize + k][7usize] = c316;
-                    self.offset[0usize + k] = c404;
-                    qp.a[20usize + k][0usize] = c295;
-                    qp.a[20usize + k][1usize] = c298;
-                    qp.a[20usize + k][2usize] = c301;
-                    qp.a[20usize + k][3usize] = c304;
-                    qp.a[20usize + k][4usize] = c307;
-                    qp.a[20usize + k][5usize] = c310;
-                    qp.a[20usize + k][6usize] = c313;
-                    qp.a[20usize + k][7usize] = c316;
-                    self.offset[20usize + k] = c404;
-                    qp.a[40usize + k][0usize] = c319;
-                    qp.a[40usize + k][1usize] = c322;
-                    qp.a[40usize + k][2usize] = c325;
-                    qp.a[40usize + k][3usize] = c328;
-                    qp.a[40usize + k][4usize] = c331;
-                    qp.a[40usize + k][5usize] = c334;
-                    qp.a[40usize + k][6usize] = c337;
-                    qp.a[40usize + k][7usize] = c340;
-                    self.offset[40usize + k] = c420;
-                    qp.a[60usize + k][0usize] = c319;
-                    qp.a[60usize + k][1usize] = c322;
-                    qp.a[60usize + k][2usize] = c325;
-                    qp.a[60usize + k][3usize] = c328;
-                    qp.a[60usize + k][4usize] = c331;
-                    qp.a[60usize + k][5usize] = c334;
-                    qp.a[60usize + k][6usize] = c337;
-                    qp.a[60usize + k][7usize] = c340;
-                    self.offset[60usize + k] = c420;
+                    qp.a[0 + k][0] = c295;
+                    qp.a[0 + k][1] = c298;
+                    qp.a[0 + k][2] = c301;
+                    qp.a[0 + k][3] = c304;
+                    qp.a[0 + k][4] = c307;
+                    qp.a[0 + k][5] = c310;
+                    qp.a[0 + k][6] = c313;
+                    qp.a[0 + k][7] = c316;
+                    self.offset[0 + k] = c404;
+                    qp.a[20 + k][0] = c295;
+                    qp.a[20 + k][1] = c298;
+                    qp.a[20 + k][2] = c301;
+                    qp.a[20 + k][3] = c304;
+                    qp.a[20 + k][4] = c307;
+                    qp.a[20 + k][5] = c310;
+                    qp.a[20 + k][6] = c313;
+                    qp.a[20 + k][7] = c316;
+                    self.offset[20 + k] = c404;
+                    qp.a[40 + k][0] = c319;
+                    qp.a[40 + k][1] = c322;
+                    qp.a[40 + k][2] = c325;
+                    qp.a[40 + k][3] = c328;
+                    qp.a[40 + k][4] = c331;
+                    qp.a[40 + k][5] = c334;
+                    qp.a[40 + k][6] = c337;
+                    qp.a[40 + k][7] = c340;
+                    self.offset[40 + k] = c420;
+                    qp.a[60 + k][0] = c319;
+                    qp.a[60 + k][1] = c322;
+                    qp.a[60 + k][2] = c325;
+                    qp.a[60 + k][3] = c328;
+                    qp.a[60 + k][4] = c331;
+                    qp.a[60 + k][5] = c334;
+                    qp.a[60 + k][6] = c337;
+                    qp.a[60 + k][7] = c340;
+                    self.offset[60 + k] = c420;
                 }
             }
         }
@@ -6191,16 +3562,16 @@ for AsrTrackerRtiKernels<T> {
         let p = params.scalars();
         let uprev = reference.previous_input.to_array();
         let lo: [T; 4usize] = [
-            <T as ::mpc_runtime::Scalar>::constant(-3.0),
-            <T as ::mpc_runtime::Scalar>::constant(-3.0),
-            <T as ::mpc_runtime::Scalar>::constant(-3.0),
-            <T as ::mpc_runtime::Scalar>::constant(-3.0),
+            T::constant(-3.0),
+            T::constant(-3.0),
+            T::constant(-3.0),
+            T::constant(-3.0),
         ];
         let hi: [T; 4usize] = [
-            <T as ::mpc_runtime::Scalar>::constant(3.0),
-            <T as ::mpc_runtime::Scalar>::constant(3.0),
-            <T as ::mpc_runtime::Scalar>::constant(3.0),
-            <T as ::mpc_runtime::Scalar>::constant(3.0),
+            T::constant(3.0),
+            T::constant(3.0),
+            T::constant(3.0),
+            T::constant(3.0),
         ];
         for j in 0..2usize {
             for i in 0..4usize {
@@ -6268,34 +3639,26 @@ for AsrTrackerRtiKernels<T> {
             self.jac[k] = jac;
             let (obs, obs_jac) = AsrTrackerRti::observe(&next, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
+            cost += T::constant(100.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
+            cost += T::constant(100.0) * e * e;
             let e = obs[2usize] - reference.track[k][2usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let v = -p[0usize] - obs[3usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+                cost += T::constant(1000.0) * v + T::constant(10.0) * v * v;
             }
             let v = obs[3usize] - p[0usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+                cost += T::constant(1000.0) * v + T::constant(10.0) * v * v;
             }
             let v = -p[1usize] - obs[4usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+                cost += T::constant(1000.0) * v + T::constant(10.0) * v * v;
             }
             let v = obs[4usize] - p[1usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+                cost += T::constant(1000.0) * v + T::constant(10.0) * v * v;
             }
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
@@ -6312,77 +3675,69 @@ for AsrTrackerRtiKernels<T> {
             let obs = &self.obs[k];
             let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 5usize];
             dy[0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(200.0)
-                    * (obs[0usize] - reference.track[k][0usize]);
+                += T::constant(200.0) * (obs[0usize] - reference.track[k][0usize]);
             dy[1usize]
-                += <T as ::mpc_runtime::Scalar>::constant(200.0)
-                    * (obs[1usize] - reference.track[k][1usize]);
-            dy[2usize]
-                += <T as ::mpc_runtime::Scalar>::constant(20.0)
-                    * (obs[2usize] - reference.track[k][2usize]);
+                += T::constant(200.0) * (obs[1usize] - reference.track[k][1usize]);
+            dy[2usize] += T::constant(20.0) * (obs[2usize] - reference.track[k][2usize]);
             let v = -p[0usize] - obs[3usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
                 dy[3usize]
                     += -<T as ::mpc_runtime::Real>::ONE
-                        * (<T as ::mpc_runtime::Scalar>::constant(1000.0)
-                            + <T as ::mpc_runtime::Scalar>::constant(20.0) * v);
+                        * (T::constant(1000.0) + T::constant(20.0) * v);
             }
             let v = obs[3usize] - p[0usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
                 dy[3usize]
                     += <T as ::mpc_runtime::Real>::ONE
-                        * (<T as ::mpc_runtime::Scalar>::constant(1000.0)
-                            + <T as ::mpc_runtime::Scalar>::constant(20.0) * v);
+                        * (T::constant(1000.0) + T::constant(20.0) * v);
             }
             let v = -p[1usize] - obs[4usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
                 dy[4usize]
                     += -<T as ::mpc_runtime::Real>::ONE
-                        * (<T as ::mpc_runtime::Scalar>::constant(1000.0)
-                            + <T as ::mpc_runtime::Scalar>::constant(20.0) * v);
+                        * (T::constant(1000.0) + T::constant(20.0) * v);
             }
             let v = obs[4usize] - p[1usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
                 dy[4usize]
                     += <T as ::mpc_runtime::Real>::ONE
-                        * (<T as ::mpc_runtime::Scalar>::constant(1000.0)
-                            + <T as ::mpc_runtime::Scalar>::constant(20.0) * v);
+                        * (T::constant(1000.0) + T::constant(20.0) * v);
             }
             let c: [[T; 5usize]; 5usize] = [
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    T::constant(1.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
                 ],
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(1.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
                 ],
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(1.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
                 ],
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(1.0),
+                    T::constant(0.0),
                 ],
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(1.0),
                 ],
             ];
             for o in 0..5usize {
@@ -6430,38 +3785,38 @@ for AsrTrackerRtiKernels<T> {
             }
             let a: [[T; 5usize]; 5usize] = [
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    T::constant(1.0),
+                    T::constant(0.0),
                     self.jac[k][0usize],
                     self.jac[k][1usize],
                     self.jac[k][2usize],
                 ],
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    T::constant(0.0),
+                    T::constant(1.0),
                     self.jac[k][3usize],
                     self.jac[k][4usize],
                     self.jac[k][5usize],
                 ],
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(1.0),
+                    T::constant(0.0),
                     self.jac[k][6usize],
                 ],
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
                     self.jac[k][7usize],
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    T::constant(0.0),
                 ],
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
                     self.jac[k][8usize],
                 ],
             ];
@@ -6476,86 +3831,66 @@ for AsrTrackerRtiKernels<T> {
         for j in 0..2usize {
             let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
             grad[j * 4usize + 0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.02)
-                    * (moves[j][0usize] - uref[0usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0)
-                        * (moves[j][0usize] - previous);
+                += T::constant(0.02) * (moves[j][0usize] - uref[0usize])
+                    + T::constant(0.0) * (moves[j][0usize] - previous);
             if j > 0 {
                 grad[(j - 1) * 4usize + 0usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.0)
-                        * (moves[j][0usize] - previous);
+                    -= T::constant(0.0) * (moves[j][0usize] - previous);
             }
         }
         for j in 0..2usize {
             let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
             grad[j * 4usize + 1usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.02)
-                    * (moves[j][1usize] - uref[1usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0)
-                        * (moves[j][1usize] - previous);
+                += T::constant(0.02) * (moves[j][1usize] - uref[1usize])
+                    + T::constant(0.0) * (moves[j][1usize] - previous);
             if j > 0 {
                 grad[(j - 1) * 4usize + 1usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.0)
-                        * (moves[j][1usize] - previous);
+                    -= T::constant(0.0) * (moves[j][1usize] - previous);
             }
         }
         for j in 0..2usize {
             let previous = if j == 0 { uprev[2usize] } else { moves[j - 1][2usize] };
             grad[j * 4usize + 2usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.02)
-                    * (moves[j][2usize] - uref[2usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0)
-                        * (moves[j][2usize] - previous);
+                += T::constant(0.02) * (moves[j][2usize] - uref[2usize])
+                    + T::constant(0.0) * (moves[j][2usize] - previous);
             if j > 0 {
                 grad[(j - 1) * 4usize + 2usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.0)
-                        * (moves[j][2usize] - previous);
+                    -= T::constant(0.0) * (moves[j][2usize] - previous);
             }
         }
         for j in 0..2usize {
             let previous = if j == 0 { uprev[3usize] } else { moves[j - 1][3usize] };
             grad[j * 4usize + 3usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.02)
-                    * (moves[j][3usize] - uref[3usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0)
-                        * (moves[j][3usize] - previous);
+                += T::constant(0.02) * (moves[j][3usize] - uref[3usize])
+                    + T::constant(0.0) * (moves[j][3usize] - previous);
             if j > 0 {
                 grad[(j - 1) * 4usize + 3usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.0)
-                        * (moves[j][3usize] - previous);
+                    -= T::constant(0.0) * (moves[j][3usize] - previous);
             }
         }
         for j in 0..2usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
         }
         for j in 0..2usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
         }
         for j in 0..2usize {
             let e = moves[j][2usize] - uref[2usize];
             let d = moves[j][2usize]
                 - if j == 0 { uprev[2usize] } else { moves[j - 1][2usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
         }
         for j in 0..2usize {
             let e = moves[j][3usize] - uref[3usize];
             let d = moves[j][3usize]
                 - if j == 0 { uprev[3usize] } else { moves[j - 1][3usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
         }
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -6583,67 +3918,51 @@ for AsrTrackerRtiKernels<T> {
             states[k] = x;
             let obs = AsrTrackerRti::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
+            cost += T::constant(100.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
+            cost += T::constant(100.0) * e * e;
             let e = obs[2usize] - reference.track[k][2usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let v = -p[0usize] - obs[3usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+                cost += T::constant(1000.0) * v + T::constant(10.0) * v * v;
             }
             let v = obs[3usize] - p[0usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+                cost += T::constant(1000.0) * v + T::constant(10.0) * v * v;
             }
             let v = -p[1usize] - obs[4usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+                cost += T::constant(1000.0) * v + T::constant(10.0) * v * v;
             }
             let v = obs[4usize] - p[1usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(1000.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(10.0) * v * v;
+                cost += T::constant(1000.0) * v + T::constant(10.0) * v * v;
             }
         }
         for j in 0..2usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
         }
         for j in 0..2usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
         }
         for j in 0..2usize {
             let e = moves[j][2usize] - uref[2usize];
             let d = moves[j][2usize]
                 - if j == 0 { uprev[2usize] } else { moves[j - 1][2usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
         }
         for j in 0..2usize {
             let e = moves[j][3usize] - uref[3usize];
             let d = moves[j][3usize]
                 - if j == 0 { uprev[3usize] } else { moves[j - 1][3usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
         }
         (cost, states)
     }

@@ -181,17 +181,12 @@ impl Bicycle {
         u: &[S; 2usize],
         p: &[S; 0usize],
     ) -> [S; 4usize] {
-        let t2: S = x[2usize];
-        let t3: S = x[3usize];
-        let t4: S = u[0usize];
-        let t5: S = u[1usize];
-        let t6: S = ::mpc_runtime::Scalar::cos(t2);
-        let t7: S = t3 * t6;
-        let t8: S = ::mpc_runtime::Scalar::sin(t2);
-        let t9: S = t3 * t8;
-        let t10: S = ::mpc_runtime::Scalar::tan(t5);
-        let t11: S = t3 * t10;
-        let t14: S = t11 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t2: S = x[2];
+        let t3: S = x[3];
+        let t4: S = u[0];
+        let t7: S = t3 * ::mpc_runtime::Scalar::cos(t2);
+        let t9: S = t3 * ::mpc_runtime::Scalar::sin(t2);
+        let t14: S = t3 * ::mpc_runtime::Scalar::tan(u[1]) * S::constant(2.0);
         [t7, t9, t14, t4]
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
@@ -202,120 +197,65 @@ impl Bicycle {
         u: &[S; 2usize],
         p: &[S; 0usize],
     ) -> [S; 4usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t3: S = x[3usize];
-        let t4: S = u[0usize];
-        let t5: S = u[1usize];
-        let t6: S = ::mpc_runtime::Scalar::cos(t2);
-        let t7: S = t3 * t6;
-        let t8: S = ::mpc_runtime::Scalar::sin(t2);
-        let t9: S = t3 * t8;
-        let t10: S = ::mpc_runtime::Scalar::tan(t5);
+        let t2: S = x[2];
+        let t3: S = x[3];
+        let t4: S = u[0];
+        let t10: S = ::mpc_runtime::Scalar::tan(u[1]);
         let t11: S = t3 * t10;
-        let t14: S = t11 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t21: S = t11 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t22: S = t2 + t21;
-        let t23: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.025);
+        let t22: S = t2 + t11 * S::constant(0.05);
+        let t23: S = t4 * S::constant(0.025);
         let t24: S = t3 + t23;
-        let t25: S = ::mpc_runtime::Scalar::cos(t22);
-        let t26: S = t24 * t25;
-        let t27: S = ::mpc_runtime::Scalar::sin(t22);
-        let t28: S = t24 * t27;
         let t29: S = t10 * t24;
-        let t30: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t29;
-        let t35: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t29;
-        let t36: S = t2 + t35;
-        let t37: S = ::mpc_runtime::Scalar::cos(t36);
-        let t38: S = t24 * t37;
-        let t39: S = ::mpc_runtime::Scalar::sin(t36);
-        let t40: S = t24 * t39;
-        let t46: S = t29 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t47: S = t2 + t46;
-        let t48: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.05);
+        let t30: S = S::constant(2.0) * t29;
+        let t36: S = t2 + S::constant(0.05) * t29;
+        let t47: S = t2 + t29 * S::constant(0.1);
+        let t48: S = t4 * S::constant(0.05);
         let t49: S = t3 + t48;
-        let t50: S = ::mpc_runtime::Scalar::cos(t47);
-        let t51: S = t49 * t50;
-        let t52: S = ::mpc_runtime::Scalar::sin(t47);
-        let t53: S = t49 * t52;
-        let t54: S = t10 * t49;
-        let t55: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t54;
-        let t56: S = t26 + t38;
-        let t57: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t56;
-        let t58: S = t7 + t57;
-        let t59: S = t51 + t58;
-        let t61: S = t59 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333);
-        let t62: S = t0 + t61;
-        let t63: S = t28 + t40;
-        let t64: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t63;
-        let t65: S = t9 + t64;
-        let t66: S = t53 + t65;
-        let t67: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t66;
-        let t68: S = t1 + t67;
-        let t69: S = t30 + t30;
-        let t70: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t69;
-        let t71: S = t14 + t70;
-        let t72: S = t55 + t71;
-        let t73: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t72;
-        let t74: S = t2 + t73;
-        let t75: S = t4 + t4;
-        let t76: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t75;
-        let t77: S = t4 + t76;
-        let t78: S = t4 + t77;
-        let t79: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t78;
+        let t74: S = t2
+            + S::constant(0.008333333333333333)
+                * (S::constant(2.0) * (t10 * t49)
+                    + (t11 * S::constant(2.0) + S::constant(2.0) * (t30 + t30)));
+        let t79: S = S::constant(0.008333333333333333)
+            * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
         let t80: S = t3 + t79;
-        let t81: S = ::mpc_runtime::Scalar::cos(t74);
-        let t82: S = t80 * t81;
-        let t83: S = ::mpc_runtime::Scalar::sin(t74);
-        let t84: S = t80 * t83;
         let t85: S = t10 * t80;
-        let t86: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t85;
-        let t91: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t85;
-        let t92: S = t74 + t91;
+        let t92: S = t74 + S::constant(0.05) * t85;
         let t93: S = t23 + t80;
-        let t94: S = ::mpc_runtime::Scalar::cos(t92);
-        let t95: S = t93 * t94;
-        let t96: S = ::mpc_runtime::Scalar::sin(t92);
-        let t97: S = t93 * t96;
         let t98: S = t10 * t93;
-        let t99: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t98;
-        let t104: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t98;
-        let t105: S = t74 + t104;
-        let t106: S = ::mpc_runtime::Scalar::cos(t105);
-        let t107: S = t93 * t106;
-        let t108: S = ::mpc_runtime::Scalar::sin(t105);
-        let t109: S = t93 * t108;
-        let t114: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t98;
-        let t115: S = t74 + t114;
+        let t99: S = S::constant(2.0) * t98;
+        let t105: S = t74 + S::constant(0.05) * t98;
+        let t115: S = t74 + S::constant(0.1) * t98;
         let t116: S = t48 + t80;
-        let t117: S = ::mpc_runtime::Scalar::cos(t115);
-        let t118: S = t116 * t117;
-        let t119: S = ::mpc_runtime::Scalar::sin(t115);
-        let t120: S = t116 * t119;
-        let t121: S = t10 * t116;
-        let t122: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t121;
-        let t123: S = t95 + t107;
-        let t124: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t123;
-        let t125: S = t82 + t124;
-        let t126: S = t118 + t125;
-        let t127: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t126;
-        let t128: S = t62 + t127;
-        let t129: S = t97 + t109;
-        let t130: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t129;
-        let t131: S = t84 + t130;
-        let t132: S = t120 + t131;
-        let t133: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t132;
-        let t134: S = t68 + t133;
-        let t135: S = t99 + t99;
-        let t136: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t135;
-        let t137: S = t86 + t136;
-        let t138: S = t122 + t137;
-        let t139: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t138;
-        let t140: S = t74 + t139;
+        let t128: S = x[0]
+            + (t49 * ::mpc_runtime::Scalar::cos(t47)
+                + (t3 * ::mpc_runtime::Scalar::cos(t2)
+                    + S::constant(2.0)
+                        * (t24 * ::mpc_runtime::Scalar::cos(t22)
+                            + t24 * ::mpc_runtime::Scalar::cos(t36))))
+                * S::constant(0.008333333333333333)
+            + S::constant(0.008333333333333333)
+                * (t116 * ::mpc_runtime::Scalar::cos(t115)
+                    + (t80 * ::mpc_runtime::Scalar::cos(t74)
+                        + S::constant(2.0)
+                            * (t93 * ::mpc_runtime::Scalar::cos(t92)
+                                + t93 * ::mpc_runtime::Scalar::cos(t105))));
+        let t134: S = x[1]
+            + S::constant(0.008333333333333333)
+                * (t49 * ::mpc_runtime::Scalar::sin(t47)
+                    + (t3 * ::mpc_runtime::Scalar::sin(t2)
+                        + S::constant(2.0)
+                            * (t24 * ::mpc_runtime::Scalar::sin(t22)
+                                + t24 * ::mpc_runtime::Scalar::sin(t36))))
+            + S::constant(0.008333333333333333)
+                * (t116 * ::mpc_runtime::Scalar::sin(t115)
+                    + (t80 * ::mpc_runtime::Scalar::sin(t74)
+                        + S::constant(2.0)
+                            * (t93 * ::mpc_runtime::Scalar::sin(t92)
+                                + t93 * ::mpc_runtime::Scalar::sin(t105))));
+        let t140: S = t74
+            + S::constant(0.008333333333333333)
+                * (S::constant(2.0) * (t10 * t116)
+                    + (S::constant(2.0) * t85 + S::constant(2.0) * (t99 + t99)));
         let t141: S = t79 + t80;
         [t128, t134, t140, t141]
     }
@@ -336,418 +276,183 @@ impl Bicycle {
         u: &[S; 2usize],
         p: &[S; 0usize],
     ) -> ([S; 4usize], [S; 11usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t3: S = x[3usize];
-        let t4: S = u[0usize];
-        let t5: S = u[1usize];
+        let t2: S = x[2];
+        let t3: S = x[3];
+        let t4: S = u[0];
         let t6: S = ::mpc_runtime::Scalar::cos(t2);
-        let t7: S = t3 * t6;
         let t8: S = ::mpc_runtime::Scalar::sin(t2);
-        let t9: S = t3 * t8;
-        let t10: S = ::mpc_runtime::Scalar::tan(t5);
+        let t10: S = ::mpc_runtime::Scalar::tan(u[1]);
         let t11: S = t3 * t10;
-        let t14: S = t11 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t21: S = t11 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t22: S = t2 + t21;
-        let t23: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.025);
+        let t22: S = t2 + t11 * S::constant(0.05);
+        let t23: S = t4 * S::constant(0.025);
         let t24: S = t3 + t23;
         let t25: S = ::mpc_runtime::Scalar::cos(t22);
-        let t26: S = t24 * t25;
         let t27: S = ::mpc_runtime::Scalar::sin(t22);
-        let t28: S = t24 * t27;
         let t29: S = t10 * t24;
-        let t30: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t29;
-        let t35: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t29;
-        let t36: S = t2 + t35;
+        let t30: S = S::constant(2.0) * t29;
+        let t36: S = t2 + S::constant(0.05) * t29;
         let t37: S = ::mpc_runtime::Scalar::cos(t36);
-        let t38: S = t24 * t37;
         let t39: S = ::mpc_runtime::Scalar::sin(t36);
-        let t40: S = t24 * t39;
-        let t46: S = t29 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t47: S = t2 + t46;
-        let t48: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.05);
+        let t47: S = t2 + t29 * S::constant(0.1);
+        let t48: S = t4 * S::constant(0.05);
         let t49: S = t3 + t48;
         let t50: S = ::mpc_runtime::Scalar::cos(t47);
-        let t51: S = t49 * t50;
         let t52: S = ::mpc_runtime::Scalar::sin(t47);
-        let t53: S = t49 * t52;
-        let t54: S = t10 * t49;
-        let t55: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t54;
-        let t56: S = t26 + t38;
-        let t57: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t56;
-        let t58: S = t7 + t57;
-        let t59: S = t51 + t58;
-        let t61: S = t59 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333);
-        let t62: S = t0 + t61;
-        let t63: S = t28 + t40;
-        let t64: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t63;
-        let t65: S = t9 + t64;
-        let t66: S = t53 + t65;
-        let t67: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t66;
-        let t68: S = t1 + t67;
-        let t69: S = t30 + t30;
-        let t70: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t69;
-        let t71: S = t14 + t70;
-        let t72: S = t55 + t71;
-        let t73: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t72;
-        let t74: S = t2 + t73;
-        let t75: S = t4 + t4;
-        let t76: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t75;
-        let t77: S = t4 + t76;
-        let t78: S = t4 + t77;
-        let t79: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t78;
+        let t61: S = (t49 * t50 + (t3 * t6 + S::constant(2.0) * (t24 * t25 + t24 * t37)))
+            * S::constant(0.008333333333333333);
+        let t74: S = t2
+            + S::constant(0.008333333333333333)
+                * (S::constant(2.0) * (t10 * t49)
+                    + (t11 * S::constant(2.0) + S::constant(2.0) * (t30 + t30)));
+        let t79: S = S::constant(0.008333333333333333)
+            * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
         let t80: S = t3 + t79;
         let t81: S = ::mpc_runtime::Scalar::cos(t74);
-        let t82: S = t80 * t81;
         let t83: S = ::mpc_runtime::Scalar::sin(t74);
-        let t84: S = t80 * t83;
         let t85: S = t10 * t80;
-        let t86: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t85;
-        let t91: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t85;
-        let t92: S = t74 + t91;
+        let t92: S = t74 + S::constant(0.05) * t85;
         let t93: S = t23 + t80;
         let t94: S = ::mpc_runtime::Scalar::cos(t92);
-        let t95: S = t93 * t94;
         let t96: S = ::mpc_runtime::Scalar::sin(t92);
-        let t97: S = t93 * t96;
         let t98: S = t10 * t93;
-        let t99: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t98;
-        let t104: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t98;
-        let t105: S = t74 + t104;
+        let t99: S = S::constant(2.0) * t98;
+        let t105: S = t74 + S::constant(0.05) * t98;
         let t106: S = ::mpc_runtime::Scalar::cos(t105);
-        let t107: S = t93 * t106;
         let t108: S = ::mpc_runtime::Scalar::sin(t105);
-        let t109: S = t93 * t108;
-        let t114: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t98;
-        let t115: S = t74 + t114;
+        let t115: S = t74 + S::constant(0.1) * t98;
         let t116: S = t48 + t80;
         let t117: S = ::mpc_runtime::Scalar::cos(t115);
-        let t118: S = t116 * t117;
         let t119: S = ::mpc_runtime::Scalar::sin(t115);
-        let t120: S = t116 * t119;
-        let t121: S = t10 * t116;
-        let t122: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t121;
-        let t123: S = t95 + t107;
-        let t124: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t123;
-        let t125: S = t82 + t124;
-        let t126: S = t118 + t125;
-        let t127: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t126;
-        let t128: S = t62 + t127;
-        let t129: S = t97 + t109;
-        let t130: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t129;
-        let t131: S = t84 + t130;
-        let t132: S = t120 + t131;
-        let t133: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t132;
-        let t134: S = t68 + t133;
-        let t135: S = t99 + t99;
-        let t136: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t135;
-        let t137: S = t86 + t136;
-        let t138: S = t122 + t137;
-        let t139: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t138;
-        let t140: S = t74 + t139;
+        let t127: S = S::constant(0.008333333333333333)
+            * (t116 * t117 + (t80 * t81 + S::constant(2.0) * (t93 * t94 + t93 * t106)));
+        let t128: S = x[0] + t61 + t127;
+        let t134: S = x[1]
+            + S::constant(0.008333333333333333)
+                * (t49 * t52 + (t3 * t8 + S::constant(2.0) * (t24 * t27 + t24 * t39)))
+            + S::constant(0.008333333333333333)
+                * (t116 * t119
+                    + (t80 * t83 + S::constant(2.0) * (t93 * t96 + t93 * t108)));
+        let t140: S = t74
+            + S::constant(0.008333333333333333)
+                * (S::constant(2.0) * (t10 * t116)
+                    + (S::constant(2.0) * t85 + S::constant(2.0) * (t99 + t99)));
         let t141: S = t79 + t80;
-        let t144: S = -t8;
-        let t145: S = t3 * t144;
         let t147: S = -t27;
-        let t148: S = t24 * t147;
         let t150: S = -t39;
-        let t151: S = t24 * t150;
         let t153: S = -t52;
-        let t154: S = t49 * t153;
-        let t155: S = t148 + t151;
-        let t156: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t155;
-        let t157: S = t145 + t156;
-        let t158: S = t154 + t157;
-        let t159: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t158;
         let t160: S = -t83;
-        let t161: S = t80 * t160;
         let t165: S = -t96;
-        let t166: S = t93 * t165;
         let t170: S = -t108;
-        let t171: S = t93 * t170;
         let t175: S = -t119;
-        let t176: S = t116 * t175;
-        let t177: S = t166 + t171;
-        let t178: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t177;
-        let t179: S = t161 + t178;
-        let t180: S = t176 + t179;
-        let t181: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t180;
-        let t182: S = t159 + t181;
+        let t182: S = S::constant(0.008333333333333333)
+            * (t49 * t153 + (t3 * -t8 + S::constant(2.0) * (t24 * t147 + t24 * t150)))
+            + S::constant(0.008333333333333333)
+                * (t116 * t175
+                    + (t80 * t160 + S::constant(2.0) * (t93 * t165 + t93 * t170)));
         let t183: S = t61 + t127;
-        let t184: S = t10 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t187: S = t10 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t188: S = t147 * t187;
-        let t189: S = t24 * t188;
-        let t190: S = t25 + t189;
-        let t191: S = t25 * t187;
-        let t192: S = t24 * t191;
-        let t193: S = t27 + t192;
-        let t196: S = t150 * t187;
-        let t197: S = t24 * t196;
-        let t198: S = t37 + t197;
-        let t199: S = t37 * t187;
-        let t200: S = t24 * t199;
-        let t201: S = t39 + t200;
-        let t204: S = t10 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t205: S = t153 * t204;
-        let t206: S = t49 * t205;
-        let t207: S = t50 + t206;
-        let t208: S = t50 * t204;
-        let t209: S = t49 * t208;
-        let t210: S = t52 + t209;
-        let t211: S = t190 + t198;
-        let t212: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t211;
-        let t213: S = t6 + t212;
-        let t214: S = t207 + t213;
-        let t215: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t214;
-        let t216: S = t193 + t201;
-        let t217: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t216;
-        let t218: S = t8 + t217;
-        let t219: S = t210 + t218;
-        let t220: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t219;
-        let t221: S = t184 + t184;
-        let t222: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t221;
-        let t223: S = t184 + t222;
-        let t224: S = t184 + t223;
-        let t225: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t224;
-        let t226: S = t160 * t225;
-        let t227: S = t80 * t226;
-        let t228: S = t81 + t227;
-        let t229: S = t81 * t225;
-        let t230: S = t80 * t229;
-        let t231: S = t83 + t230;
+        let t184: S = t10 * S::constant(2.0);
+        let t187: S = t10 * S::constant(0.05);
+        let t204: S = t10 * S::constant(0.1);
+        let t225: S = S::constant(0.008333333333333333)
+            * (t184 + (t184 + S::constant(2.0) * (t184 + t184)));
         let t236: S = t187 + t225;
-        let t237: S = t165 * t236;
-        let t238: S = t93 * t237;
-        let t239: S = t94 + t238;
-        let t240: S = t94 * t236;
-        let t241: S = t93 * t240;
-        let t242: S = t96 + t241;
-        let t247: S = t170 * t236;
-        let t248: S = t93 * t247;
-        let t249: S = t106 + t248;
-        let t250: S = t106 * t236;
-        let t251: S = t93 * t250;
-        let t252: S = t108 + t251;
         let t257: S = t204 + t225;
-        let t258: S = t175 * t257;
-        let t259: S = t116 * t258;
-        let t260: S = t117 + t259;
-        let t261: S = t117 * t257;
-        let t262: S = t116 * t261;
-        let t263: S = t119 + t262;
-        let t264: S = t239 + t249;
-        let t265: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t264;
-        let t266: S = t228 + t265;
-        let t267: S = t260 + t266;
-        let t268: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t267;
-        let t269: S = t215 + t268;
-        let t270: S = t242 + t252;
-        let t271: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t270;
-        let t272: S = t231 + t271;
-        let t273: S = t263 + t272;
-        let t274: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t273;
-        let t275: S = t220 + t274;
+        let t269: S = S::constant(0.008333333333333333)
+            * (t50 + t49 * (t153 * t204)
+                + (t6
+                    + S::constant(2.0)
+                        * (t25 + t24 * (t147 * t187) + (t37 + t24 * (t150 * t187)))))
+            + S::constant(0.008333333333333333)
+                * (t117 + t116 * (t175 * t257)
+                    + (t81 + t80 * (t160 * t225)
+                        + S::constant(2.0)
+                            * (t94 + t93 * (t165 * t236)
+                                + (t106 + t93 * (t170 * t236)))));
+        let t275: S = S::constant(0.008333333333333333)
+            * (t52 + t49 * (t50 * t204)
+                + (t8
+                    + S::constant(2.0)
+                        * (t27 + t24 * (t25 * t187) + (t39 + t24 * (t37 * t187)))))
+            + S::constant(0.008333333333333333)
+                * (t119 + t116 * (t117 * t257)
+                    + (t83 + t80 * (t81 * t225)
+                        + S::constant(2.0)
+                            * (t96 + t93 * (t94 * t236)
+                                + (t108 + t93 * (t106 * t236)))));
         let t276: S = t225 + t225;
-        let t277: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t25;
-        let t278: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t27;
-        let t284: S = t10
-            * <S as ::mpc_runtime::Scalar>::constant(0.0012500000000000002);
-        let t285: S = t150 * t284;
-        let t286: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t37;
-        let t287: S = t24 * t285;
-        let t288: S = t286 + t287;
-        let t289: S = t37 * t284;
-        let t290: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t39;
-        let t291: S = t24 * t289;
-        let t292: S = t290 + t291;
-        let t296: S = t10
-            * <S as ::mpc_runtime::Scalar>::constant(0.0025000000000000005);
-        let t297: S = t153 * t296;
-        let t298: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t50;
-        let t299: S = t49 * t297;
-        let t300: S = t298 + t299;
-        let t301: S = t50 * t296;
-        let t302: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t52;
-        let t303: S = t49 * t301;
-        let t304: S = t302 + t303;
-        let t305: S = t277 + t288;
-        let t306: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t305;
-        let t307: S = t300 + t306;
-        let t308: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t307;
-        let t309: S = t278 + t292;
-        let t310: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t309;
-        let t311: S = t304 + t310;
-        let t312: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t311;
-        let t313: S = t187 + t187;
-        let t314: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t313;
-        let t315: S = t204 + t314;
-        let t316: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t315;
-        let t320: S = t160 * t316;
-        let t321: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t81;
-        let t322: S = t80 * t320;
-        let t323: S = t321 + t322;
-        let t324: S = t81 * t316;
-        let t325: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t83;
-        let t326: S = t80 * t324;
-        let t327: S = t325 + t326;
+        let t284: S = t10 * S::constant(0.0012500000000000002);
+        let t296: S = t10 * S::constant(0.0025000000000000005);
+        let t316: S = S::constant(0.008333333333333333)
+            * (t204 + S::constant(2.0) * (t187 + t187));
         let t332: S = t296 + t316;
-        let t334: S = t165 * t332;
-        let t335: S = t94 * <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001);
-        let t336: S = t93 * t334;
-        let t337: S = t335 + t336;
-        let t338: S = t94 * t332;
-        let t339: S = t96 * <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001);
-        let t340: S = t93 * t338;
-        let t341: S = t339 + t340;
-        let t344: S = t10 * <S as ::mpc_runtime::Scalar>::constant(0.15000000000000002);
-        let t350: S = t10
-            * <S as ::mpc_runtime::Scalar>::constant(0.0037500000000000007);
-        let t351: S = t316 + t350;
-        let t352: S = t170 * t351;
-        let t353: S = t106 * <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001);
-        let t354: S = t93 * t352;
-        let t355: S = t353 + t354;
-        let t356: S = t106 * t351;
-        let t357: S = t108 * <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001);
-        let t358: S = t93 * t356;
-        let t359: S = t357 + t358;
-        let t365: S = t10
-            * <S as ::mpc_runtime::Scalar>::constant(0.0075000000000000015);
-        let t366: S = t316 + t365;
-        let t367: S = t175 * t366;
-        let t368: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t117;
-        let t369: S = t116 * t367;
-        let t370: S = t368 + t369;
-        let t371: S = t117 * t366;
-        let t372: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t119;
-        let t373: S = t116 * t371;
-        let t374: S = t372 + t373;
-        let t376: S = t10 * <S as ::mpc_runtime::Scalar>::constant(0.2);
-        let t377: S = t337 + t355;
-        let t378: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t377;
-        let t379: S = t323 + t378;
-        let t380: S = t370 + t379;
-        let t381: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t380;
-        let t382: S = t308 + t381;
-        let t383: S = t341 + t359;
-        let t384: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t383;
-        let t385: S = t327 + t384;
-        let t386: S = t374 + t385;
-        let t387: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t386;
-        let t388: S = t312 + t387;
-        let t389: S = t344 + t344;
-        let t390: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t389;
-        let t391: S = t204 + t390;
-        let t392: S = t376 + t391;
-        let t393: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t392;
-        let t394: S = t316 + t393;
-        let t395: S = t10 * t10;
-        let t396: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t395;
+        let t344: S = t10 * S::constant(0.15000000000000002);
+        let t351: S = t316 + t10 * S::constant(0.0037500000000000007);
+        let t366: S = t316 + t10 * S::constant(0.0075000000000000015);
+        let t382: S = S::constant(0.008333333333333333)
+            * (S::constant(0.05) * t50 + t49 * (t153 * t296)
+                + S::constant(2.0)
+                    * (S::constant(0.025) * t25
+                        + (S::constant(0.025) * t37 + t24 * (t150 * t284))))
+            + S::constant(0.008333333333333333)
+                * (S::constant(0.1) * t117 + t116 * (t175 * t366)
+                    + (S::constant(0.05) * t81 + t80 * (t160 * t316)
+                        + S::constant(2.0)
+                            * (t94 * S::constant(0.07500000000000001)
+                                + t93 * (t165 * t332)
+                                + (t106 * S::constant(0.07500000000000001)
+                                    + t93 * (t170 * t351)))));
+        let t388: S = S::constant(0.008333333333333333)
+            * (S::constant(0.05) * t52 + t49 * (t50 * t296)
+                + S::constant(2.0)
+                    * (S::constant(0.025) * t27
+                        + (S::constant(0.025) * t39 + t24 * (t37 * t284))))
+            + S::constant(0.008333333333333333)
+                * (S::constant(0.1) * t119 + t116 * (t117 * t366)
+                    + (S::constant(0.05) * t83 + t80 * (t81 * t316)
+                        + S::constant(2.0)
+                            * (t96 * S::constant(0.07500000000000001)
+                                + t93 * (t94 * t332)
+                                + (t108 * S::constant(0.07500000000000001)
+                                    + t93 * (t106 * t351)))));
+        let t394: S = t316
+            + S::constant(0.008333333333333333)
+                * (t10 * S::constant(0.2) + (t204 + S::constant(2.0) * (t344 + t344)));
+        let t396: S = S::constant(1.0) + t10 * t10;
         let t397: S = t3 * t396;
-        let t398: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t397;
-        let t399: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t397;
-        let t400: S = t147 * t399;
-        let t401: S = t24 * t400;
-        let t402: S = t25 * t399;
-        let t403: S = t24 * t402;
+        let t399: S = S::constant(0.05) * t397;
         let t404: S = t24 * t396;
-        let t405: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t404;
-        let t408: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t404;
-        let t409: S = t150 * t408;
-        let t410: S = t24 * t409;
-        let t411: S = t37 * t408;
-        let t412: S = t24 * t411;
-        let t415: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t404;
-        let t416: S = t153 * t415;
-        let t417: S = t49 * t416;
-        let t418: S = t50 * t415;
-        let t419: S = t49 * t418;
-        let t420: S = t49 * t396;
-        let t421: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t420;
-        let t422: S = t401 + t410;
-        let t423: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t422;
-        let t424: S = t417 + t423;
-        let t425: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t424;
-        let t426: S = t403 + t412;
-        let t427: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t426;
-        let t428: S = t419 + t427;
-        let t429: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t428;
-        let t430: S = t405 + t405;
-        let t431: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t430;
-        let t432: S = t398 + t431;
-        let t433: S = t421 + t432;
-        let t434: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t433;
-        let t435: S = t160 * t434;
-        let t436: S = t80 * t435;
-        let t437: S = t81 * t434;
-        let t438: S = t80 * t437;
+        let t405: S = S::constant(2.0) * t404;
+        let t408: S = S::constant(0.05) * t404;
+        let t415: S = S::constant(0.1) * t404;
+        let t434: S = S::constant(0.008333333333333333)
+            * (S::constant(2.0) * (t49 * t396)
+                + (S::constant(2.0) * t397 + S::constant(2.0) * (t405 + t405)));
         let t439: S = t80 * t396;
-        let t440: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t439;
-        let t445: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t439;
-        let t446: S = t434 + t445;
-        let t447: S = t165 * t446;
-        let t448: S = t93 * t447;
-        let t449: S = t94 * t446;
-        let t450: S = t93 * t449;
+        let t446: S = t434 + S::constant(0.05) * t439;
         let t451: S = t93 * t396;
-        let t452: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t451;
-        let t457: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t451;
-        let t458: S = t434 + t457;
-        let t459: S = t170 * t458;
-        let t460: S = t93 * t459;
-        let t461: S = t106 * t458;
-        let t462: S = t93 * t461;
-        let t467: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t451;
-        let t468: S = t434 + t467;
-        let t469: S = t175 * t468;
-        let t470: S = t116 * t469;
-        let t471: S = t117 * t468;
-        let t472: S = t116 * t471;
-        let t473: S = t116 * t396;
-        let t474: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t473;
-        let t475: S = t448 + t460;
-        let t476: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t475;
-        let t477: S = t436 + t476;
-        let t478: S = t470 + t477;
-        let t479: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t478;
-        let t480: S = t425 + t479;
-        let t481: S = t450 + t462;
-        let t482: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t481;
-        let t483: S = t438 + t482;
-        let t484: S = t472 + t483;
-        let t485: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t484;
-        let t486: S = t429 + t485;
-        let t487: S = t452 + t452;
-        let t488: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t487;
-        let t489: S = t440 + t488;
-        let t490: S = t474 + t489;
-        let t491: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t490;
-        let t492: S = t434 + t491;
+        let t452: S = S::constant(2.0) * t451;
+        let t458: S = t434 + S::constant(0.05) * t451;
+        let t468: S = t434 + S::constant(0.1) * t451;
+        let t480: S = S::constant(0.008333333333333333)
+            * (t49 * (t153 * t415)
+                + S::constant(2.0) * (t24 * (t147 * t399) + t24 * (t150 * t408)))
+            + S::constant(0.008333333333333333)
+                * (t116 * (t175 * t468)
+                    + (t80 * (t160 * t434)
+                        + S::constant(2.0)
+                            * (t93 * (t165 * t446) + t93 * (t170 * t458))));
+        let t486: S = S::constant(0.008333333333333333)
+            * (t49 * (t50 * t415)
+                + S::constant(2.0) * (t24 * (t25 * t399) + t24 * (t37 * t408)))
+            + S::constant(0.008333333333333333)
+                * (t116 * (t117 * t468)
+                    + (t80 * (t81 * t434)
+                        + S::constant(2.0)
+                            * (t93 * (t94 * t446) + t93 * (t106 * t458))));
+        let t492: S = t434
+            + S::constant(0.008333333333333333)
+                * (S::constant(2.0) * (t116 * t396)
+                    + (S::constant(2.0) * t439 + S::constant(2.0) * (t452 + t452)));
         (
             [t128, t134, t140, t141],
             [t182, t269, t183, t275, t276, t382, t480, t388, t486, t394, t492],
@@ -760,10 +465,10 @@ impl Bicycle {
         x: &[S; 4usize],
         p: &[S; 0usize],
     ) -> ([S; 4usize], [S; 0usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t3: S = x[3usize];
+        let t0: S = x[0];
+        let t1: S = x[1];
+        let t2: S = x[2];
+        let t3: S = x[3];
         ([t0, t1, t2, t3], [])
     }
     /// The observed quantities alone (what the objective needs).
@@ -773,10 +478,10 @@ impl Bicycle {
         x: &[S; 4usize],
         p: &[S; 0usize],
     ) -> [S; 4usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t3: S = x[3usize];
+        let t0: S = x[0];
+        let t1: S = x[1];
+        let t2: S = x[2];
+        let t3: S = x[3];
         [t0, t1, t2, t3]
     }
 }
@@ -933,13 +638,13 @@ for BicycleKernels<T> {
             finite_model = finite_model & finite(&next) & finite(&obs)
                 & finite(&obs_jac);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             let e = obs[2usize] - reference.track[k][2usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(1.0) * e * e;
+            cost += T::constant(1.0) * e * e;
             let e = obs[3usize] - reference.track[k][3usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(1.0) * e * e;
+            cost += T::constant(1.0) * e * e;
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             self.xbar[k + 1] = next;
@@ -948,17 +653,13 @@ for BicycleKernels<T> {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.1) * d * d;
         }
         for j in 0..3usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.5) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+            cost += T::constant(0.5) * e * e + T::constant(0.1) * d * d;
         }
         if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -975,3638 +676,1120 @@ for BicycleKernels<T> {
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         {
-            let c0: T = moves[0usize][0usize];
-            let c1: T = moves[0usize][1usize];
-            let c2: T = moves[1usize][0usize];
-            let c3: T = moves[1usize][1usize];
-            let c4: T = moves[2usize][0usize];
-            let c5: T = moves[2usize][1usize];
-            let c6: T = uref[0usize];
-            let c7: T = uref[1usize];
-            let c8: T = uprev[0usize];
-            let c9: T = uprev[1usize];
-            let c13: T = c6 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c14: T = c8 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c15: T = c13 + c14;
-            let c19: T = c9 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c20: T = c19 - c7;
-            let c23: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.6000000000000001);
-            let c24: T = c15 + c23;
-            let c25: T = c2 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c26: T = c24 + c25;
-            let c27: T = c1 * <T as ::mpc_runtime::Scalar>::constant(1.4);
-            let c28: T = c20 + c27;
-            let c29: T = c3 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c30: T = c28 + c29;
-            let c31: T = c0 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c32: T = c13 + c31;
-            let c33: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.6000000000000001);
-            let c34: T = c32 + c33;
-            let c35: T = c4 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c36: T = c34 + c35;
-            let c37: T = c1 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c38: T = c37 - c7;
-            let c39: T = c3 * <T as ::mpc_runtime::Scalar>::constant(1.4);
-            let c40: T = c38 + c39;
-            let c41: T = c5 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c42: T = c40 + c41;
-            let c43: T = c13 + c25;
-            let c44: T = c4 * <T as ::mpc_runtime::Scalar>::constant(0.4);
-            let c45: T = c43 + c44;
-            let c46: T = c29 - c7;
-            let c47: T = c5 * <T as ::mpc_runtime::Scalar>::constant(1.2);
-            let c48: T = c46 + c47;
-            let c55: T = self.jac[0usize][5usize];
-            let c56: T = self.jac[0usize][6usize];
-            let c57: T = self.jac[0usize][7usize];
-            let c58: T = self.jac[0usize][8usize];
-            let c59: T = self.jac[0usize][9usize];
-            let c60: T = self.jac[0usize][10usize];
-            let c62: T = self.obs[0usize][0usize];
-            let c63: T = self.obs[0usize][1usize];
-            let c64: T = self.obs[0usize][2usize];
-            let c65: T = self.obs[0usize][3usize];
-            let c66: T = reference.track[0usize][0usize];
-            let c67: T = reference.track[0usize][1usize];
-            let c68: T = reference.track[0usize][2usize];
-            let c69: T = reference.track[0usize][3usize];
-            let c84: T = c62 - c66;
-            let c86: T = c55 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-            let c87: T = c84 * c86;
-            let c88: T = c26 + c87;
-            let c89: T = c55 * c86;
-            let c90: T = <T as ::mpc_runtime::Scalar>::constant(0.6000000000000001)
-                + c89;
-            let c91: T = c56 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-            let c92: T = c84 * c91;
-            let c93: T = c30 + c92;
-            let c94: T = c55 * c91;
-            let c95: T = c56 * c91;
-            let c96: T = <T as ::mpc_runtime::Scalar>::constant(1.4) + c95;
-            let c97: T = c63 - c67;
-            let c98: T = c57 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-            let c99: T = c97 * c98;
-            let c100: T = c88 + c99;
-            let c101: T = c57 * c98;
-            let c102: T = c90 + c101;
-            let c103: T = c58 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-            let c104: T = c97 * c103;
-            let c105: T = c93 + c104;
-            let c106: T = c57 * c103;
-            let c107: T = c94 + c106;
-            let c108: T = c58 * c103;
-            let c109: T = c96 + c108;
-            let c110: T = c64 - c68;
-            let c112: T = c59 * <T as ::mpc_runtime::Scalar>::constant(2.0);
-            let c113: T = c110 * c112;
-            let c114: T = c100 + c113;
-            let c115: T = c59 * c112;
-            let c116: T = c102 + c115;
-            let c117: T = c60 * <T as ::mpc_runtime::Scalar>::constant(2.0);
-            let c118: T = c110 * c117;
-            let c119: T = c105 + c118;
-            let c120: T = c59 * c117;
-            let c121: T = c107 + c120;
+            let c0: T = moves[0][0];
+            let c1: T = moves[0][1];
+            let c2: T = moves[1][0];
+            let c3: T = moves[1][1];
+            let c4: T = moves[2][0];
+            let c5: T = moves[2][1];
+            let c7: T = uref[1];
+            let c13: T = uref[0] * T::constant(-0.2);
+            let c25: T = c2 * T::constant(-0.2);
+            let c29: T = c3 * T::constant(-0.2);
+            let c55: T = self.jac[0][5];
+            let c56: T = self.jac[0][6];
+            let c57: T = self.jac[0][7];
+            let c58: T = self.jac[0][8];
+            let c59: T = self.jac[0][9];
+            let c60: T = self.jac[0][10];
+            let c84: T = self.obs[0][0] - reference.track[0][0];
+            let c86: T = c55 * T::constant(10.0);
+            let c91: T = c56 * T::constant(10.0);
+            let c97: T = self.obs[0][1] - reference.track[0][1];
+            let c98: T = c57 * T::constant(10.0);
+            let c103: T = c58 * T::constant(10.0);
+            let c110: T = self.obs[0][2] - reference.track[0][2];
+            let c112: T = c59 * T::constant(2.0);
+            let c117: T = c60 * T::constant(2.0);
             let c122: T = c60 * c117;
-            let c123: T = c109 + c122;
-            let c124: T = c65 - c69;
-            let c126: T = c124 * <T as ::mpc_runtime::Scalar>::constant(0.2);
-            let c127: T = c114 + c126;
-            let c129: T = c116
-                + <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004);
-            let c130: T = self.jac[1usize][0usize];
-            let c131: T = self.jac[1usize][1usize];
-            let c132: T = self.jac[1usize][2usize];
-            let c133: T = self.jac[1usize][3usize];
-            let c134: T = self.jac[1usize][4usize];
-            let c135: T = self.jac[1usize][5usize];
-            let c136: T = self.jac[1usize][6usize];
-            let c137: T = self.jac[1usize][7usize];
-            let c138: T = self.jac[1usize][8usize];
-            let c139: T = self.jac[1usize][9usize];
-            let c140: T = self.jac[1usize][10usize];
-            let c141: T = self.obs[1usize][0usize];
-            let c142: T = self.obs[1usize][1usize];
-            let c143: T = self.obs[1usize][2usize];
-            let c144: T = self.obs[1usize][3usize];
-            let c145: T = reference.track[1usize][0usize];
-            let c146: T = reference.track[1usize][1usize];
-            let c147: T = reference.track[1usize][2usize];
-            let c148: T = reference.track[1usize][3usize];
-            let c149: T = c59 * c130;
-            let c150: T = c55 + c149;
-            let c151: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c131;
-            let c152: T = c150 + c151;
-            let c153: T = c60 * c130;
-            let c154: T = c56 + c153;
-            let c155: T = c59 * c132;
-            let c156: T = c57 + c155;
-            let c157: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c133;
-            let c158: T = c156 + c157;
-            let c159: T = c60 * c132;
-            let c160: T = c58 + c159;
-            let c161: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c134;
-            let c162: T = c59 + c161;
-            let c189: T = c141 - c145;
-            let c190: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c152;
-            let c191: T = c189 * c190;
-            let c192: T = c127 + c191;
-            let c193: T = c152 * c190;
-            let c194: T = c129 + c193;
-            let c195: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c154;
-            let c196: T = c189 * c195;
-            let c197: T = c119 + c196;
-            let c198: T = c152 * c195;
-            let c199: T = c121 + c198;
-            let c200: T = c154 * c195;
-            let c201: T = c123 + c200;
-            let c202: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c135;
-            let c203: T = c189 * c202;
-            let c204: T = c36 + c203;
-            let c205: T = c152 * c202;
-            let c206: T = <T as ::mpc_runtime::Scalar>::constant(-0.2) + c205;
-            let c207: T = c154 * c202;
-            let c208: T = c135 * c202;
-            let c209: T = <T as ::mpc_runtime::Scalar>::constant(0.6000000000000001)
-                + c208;
-            let c210: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c136;
-            let c211: T = c189 * c210;
-            let c212: T = c42 + c211;
-            let c213: T = c152 * c210;
-            let c214: T = c154 * c210;
-            let c215: T = <T as ::mpc_runtime::Scalar>::constant(-0.2) + c214;
-            let c216: T = c135 * c210;
-            let c217: T = c136 * c210;
-            let c218: T = <T as ::mpc_runtime::Scalar>::constant(1.4) + c217;
-            let c219: T = c142 - c146;
-            let c220: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c158;
-            let c221: T = c219 * c220;
-            let c222: T = c192 + c221;
-            let c223: T = c158 * c220;
-            let c224: T = c194 + c223;
-            let c225: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c160;
-            let c226: T = c219 * c225;
-            let c227: T = c197 + c226;
-            let c228: T = c158 * c225;
-            let c229: T = c199 + c228;
-            let c230: T = c160 * c225;
-            let c231: T = c201 + c230;
-            let c232: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c137;
-            let c233: T = c219 * c232;
-            let c234: T = c204 + c233;
-            let c235: T = c158 * c232;
-            let c236: T = c206 + c235;
-            let c237: T = c160 * c232;
-            let c238: T = c207 + c237;
-            let c239: T = c137 * c232;
-            let c240: T = c209 + c239;
-            let c241: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c138;
-            let c242: T = c219 * c241;
-            let c243: T = c212 + c242;
-            let c244: T = c158 * c241;
-            let c245: T = c213 + c244;
-            let c246: T = c160 * c241;
-            let c247: T = c215 + c246;
-            let c248: T = c137 * c241;
-            let c249: T = c216 + c248;
-            let c250: T = c138 * c241;
-            let c251: T = c218 + c250;
-            let c252: T = c143 - c147;
-            let c253: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c162;
-            let c254: T = c252 * c253;
-            let c255: T = c222 + c254;
-            let c256: T = c162 * c253;
-            let c257: T = c224 + c256;
-            let c258: T = c117 * c252;
-            let c259: T = c227 + c258;
-            let c260: T = c117 * c162;
-            let c261: T = c229 + c260;
-            let c262: T = c122 + c231;
-            let c263: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c139;
-            let c264: T = c252 * c263;
-            let c265: T = c234 + c264;
-            let c266: T = c162 * c263;
-            let c267: T = c236 + c266;
-            let c268: T = c60 * c263;
-            let c269: T = c238 + c268;
-            let c270: T = c139 * c263;
-            let c271: T = c240 + c270;
-            let c272: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c140;
-            let c273: T = c252 * c272;
-            let c274: T = c243 + c273;
-            let c275: T = c162 * c272;
-            let c276: T = c245 + c275;
+            let c130: T = self.jac[1][0];
+            let c132: T = self.jac[1][2];
+            let c135: T = self.jac[1][5];
+            let c136: T = self.jac[1][6];
+            let c137: T = self.jac[1][7];
+            let c138: T = self.jac[1][8];
+            let c139: T = self.jac[1][9];
+            let c140: T = self.jac[1][10];
+            let c152: T = c55 + c59 * c130 + T::constant(0.1) * self.jac[1][1];
+            let c154: T = c56 + c60 * c130;
+            let c158: T = c57 + c59 * c132 + T::constant(0.1) * self.jac[1][3];
+            let c160: T = c58 + c60 * c132;
+            let c162: T = c59 + T::constant(0.1) * self.jac[1][4];
+            let c189: T = self.obs[1][0] - reference.track[1][0];
+            let c190: T = T::constant(10.0) * c152;
+            let c195: T = T::constant(10.0) * c154;
+            let c202: T = T::constant(10.0) * c135;
+            let c210: T = T::constant(10.0) * c136;
+            let c219: T = self.obs[1][1] - reference.track[1][1];
+            let c220: T = T::constant(10.0) * c158;
+            let c225: T = T::constant(10.0) * c160;
+            let c232: T = T::constant(10.0) * c137;
+            let c241: T = T::constant(10.0) * c138;
+            let c252: T = self.obs[1][2] - reference.track[1][2];
+            let c253: T = T::constant(2.0) * c162;
+            let c263: T = T::constant(2.0) * c139;
+            let c272: T = T::constant(2.0) * c140;
             let c277: T = c60 * c272;
-            let c278: T = c247 + c277;
-            let c279: T = c139 * c272;
-            let c280: T = c249 + c279;
             let c281: T = c140 * c272;
-            let c282: T = c251 + c281;
-            let c283: T = c144 - c148;
-            let c284: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c283;
-            let c285: T = c255 + c284;
-            let c286: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c257;
-            let c287: T = c265 + c284;
-            let c288: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c267;
-            let c289: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c271;
-            let c290: T = self.jac[2usize][0usize];
-            let c291: T = self.jac[2usize][1usize];
-            let c292: T = self.jac[2usize][2usize];
-            let c293: T = self.jac[2usize][3usize];
-            let c294: T = self.jac[2usize][4usize];
-            let c295: T = self.jac[2usize][5usize];
-            let c296: T = self.jac[2usize][6usize];
-            let c297: T = self.jac[2usize][7usize];
-            let c298: T = self.jac[2usize][8usize];
-            let c299: T = self.jac[2usize][9usize];
-            let c300: T = self.jac[2usize][10usize];
-            let c301: T = self.obs[2usize][0usize];
-            let c302: T = self.obs[2usize][1usize];
-            let c303: T = self.obs[2usize][2usize];
-            let c304: T = self.obs[2usize][3usize];
-            let c305: T = reference.track[2usize][0usize];
-            let c306: T = reference.track[2usize][1usize];
-            let c307: T = reference.track[2usize][2usize];
-            let c308: T = reference.track[2usize][3usize];
-            let c309: T = c162 * c290;
-            let c310: T = c152 + c309;
-            let c311: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c291;
-            let c312: T = c310 + c311;
-            let c313: T = c60 * c290;
-            let c314: T = c154 + c313;
-            let c315: T = c139 * c290;
-            let c316: T = c135 + c315;
-            let c317: T = c311 + c316;
-            let c318: T = c140 * c290;
-            let c319: T = c136 + c318;
-            let c320: T = c162 * c292;
-            let c321: T = c158 + c320;
-            let c322: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c293;
-            let c323: T = c321 + c322;
-            let c324: T = c60 * c292;
-            let c325: T = c160 + c324;
-            let c326: T = c139 * c292;
-            let c327: T = c137 + c326;
-            let c328: T = c322 + c327;
-            let c329: T = c140 * c292;
-            let c330: T = c138 + c329;
-            let c331: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c294;
+            let c284: T = T::constant(0.2) * (self.obs[1][3] - reference.track[1][3]);
+            let c290: T = self.jac[2][0];
+            let c292: T = self.jac[2][2];
+            let c295: T = self.jac[2][5];
+            let c296: T = self.jac[2][6];
+            let c297: T = self.jac[2][7];
+            let c298: T = self.jac[2][8];
+            let c299: T = self.jac[2][9];
+            let c300: T = self.jac[2][10];
+            let c311: T = T::constant(0.1) * self.jac[2][1];
+            let c312: T = c152 + c162 * c290 + c311;
+            let c314: T = c154 + c60 * c290;
+            let c317: T = c311 + (c135 + c139 * c290);
+            let c319: T = c136 + c140 * c290;
+            let c322: T = T::constant(0.1) * self.jac[2][3];
+            let c323: T = c158 + c162 * c292 + c322;
+            let c325: T = c160 + c60 * c292;
+            let c328: T = c322 + (c137 + c139 * c292);
+            let c330: T = c138 + c140 * c292;
+            let c331: T = T::constant(0.1) * self.jac[2][4];
             let c332: T = c162 + c331;
             let c333: T = c139 + c331;
-            let c372: T = c301 - c305;
-            let c373: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c312;
-            let c374: T = c372 * c373;
-            let c375: T = c285 + c374;
-            let c376: T = c312 * c373;
-            let c377: T = c286 + c376;
-            let c378: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c314;
-            let c379: T = c372 * c378;
-            let c380: T = c259 + c379;
-            let c381: T = c312 * c378;
-            let c382: T = c261 + c381;
-            let c383: T = c314 * c378;
-            let c384: T = c262 + c383;
-            let c385: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c317;
-            let c386: T = c372 * c385;
-            let c387: T = c287 + c386;
-            let c388: T = c312 * c385;
-            let c389: T = c288 + c388;
-            let c390: T = c314 * c385;
-            let c391: T = c269 + c390;
-            let c392: T = c317 * c385;
-            let c393: T = c289 + c392;
-            let c394: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c319;
-            let c395: T = c372 * c394;
-            let c396: T = c274 + c395;
-            let c397: T = c312 * c394;
-            let c398: T = c276 + c397;
-            let c399: T = c314 * c394;
-            let c400: T = c278 + c399;
-            let c401: T = c317 * c394;
-            let c402: T = c280 + c401;
-            let c403: T = c319 * c394;
-            let c404: T = c282 + c403;
-            let c405: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c295;
-            let c406: T = c372 * c405;
-            let c407: T = c45 + c406;
-            let c408: T = c312 * c405;
-            let c409: T = c314 * c405;
-            let c410: T = c317 * c405;
-            let c411: T = <T as ::mpc_runtime::Scalar>::constant(-0.2) + c410;
-            let c412: T = c319 * c405;
-            let c413: T = c295 * c405;
-            let c414: T = <T as ::mpc_runtime::Scalar>::constant(0.4) + c413;
-            let c415: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c296;
-            let c416: T = c372 * c415;
-            let c417: T = c48 + c416;
-            let c418: T = c312 * c415;
-            let c419: T = c314 * c415;
-            let c420: T = c317 * c415;
-            let c421: T = c319 * c415;
-            let c422: T = <T as ::mpc_runtime::Scalar>::constant(-0.2) + c421;
-            let c423: T = c295 * c415;
-            let c424: T = c296 * c415;
-            let c425: T = <T as ::mpc_runtime::Scalar>::constant(1.2) + c424;
-            let c426: T = c302 - c306;
-            let c427: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c323;
-            let c428: T = c426 * c427;
-            let c429: T = c375 + c428;
-            let c430: T = c323 * c427;
-            let c431: T = c377 + c430;
-            let c432: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c325;
-            let c433: T = c426 * c432;
-            let c434: T = c380 + c433;
-            let c435: T = c323 * c432;
-            let c436: T = c382 + c435;
-            let c437: T = c325 * c432;
-            let c438: T = c384 + c437;
-            let c439: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c328;
-            let c440: T = c426 * c439;
-            let c441: T = c387 + c440;
-            let c442: T = c323 * c439;
-            let c443: T = c389 + c442;
-            let c444: T = c325 * c439;
-            let c445: T = c391 + c444;
-            let c446: T = c328 * c439;
-            let c447: T = c393 + c446;
-            let c448: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c330;
-            let c449: T = c426 * c448;
-            let c450: T = c396 + c449;
-            let c451: T = c323 * c448;
-            let c452: T = c398 + c451;
-            let c453: T = c325 * c448;
-            let c454: T = c400 + c453;
-            let c455: T = c328 * c448;
-            let c456: T = c402 + c455;
-            let c457: T = c330 * c448;
-            let c458: T = c404 + c457;
-            let c459: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c297;
-            let c460: T = c426 * c459;
-            let c461: T = c407 + c460;
-            let c462: T = c323 * c459;
-            let c463: T = c408 + c462;
-            let c464: T = c325 * c459;
-            let c465: T = c409 + c464;
-            let c466: T = c328 * c459;
-            let c467: T = c411 + c466;
-            let c468: T = c330 * c459;
-            let c469: T = c412 + c468;
-            let c470: T = c297 * c459;
-            let c471: T = c414 + c470;
-            let c472: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c298;
-            let c473: T = c426 * c472;
-            let c474: T = c417 + c473;
-            let c475: T = c323 * c472;
-            let c476: T = c418 + c475;
-            let c477: T = c325 * c472;
-            let c478: T = c419 + c477;
-            let c479: T = c328 * c472;
-            let c480: T = c420 + c479;
-            let c481: T = c330 * c472;
-            let c482: T = c422 + c481;
-            let c483: T = c297 * c472;
-            let c484: T = c423 + c483;
-            let c485: T = c298 * c472;
-            let c486: T = c425 + c485;
-            let c487: T = c303 - c307;
-            let c488: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c332;
-            let c489: T = c487 * c488;
-            let c490: T = c429 + c489;
-            let c491: T = c332 * c488;
-            let c492: T = c431 + c491;
-            let c493: T = c117 * c487;
-            let c494: T = c434 + c493;
-            let c495: T = c117 * c332;
-            let c496: T = c436 + c495;
-            let c497: T = c122 + c438;
-            let c498: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c333;
-            let c499: T = c487 * c498;
-            let c500: T = c441 + c499;
-            let c501: T = c332 * c498;
-            let c502: T = c443 + c501;
-            let c503: T = c60 * c498;
-            let c504: T = c445 + c503;
-            let c505: T = c333 * c498;
-            let c506: T = c447 + c505;
-            let c507: T = c272 * c487;
-            let c508: T = c450 + c507;
-            let c509: T = c272 * c332;
-            let c510: T = c452 + c509;
-            let c511: T = c277 + c454;
-            let c512: T = c272 * c333;
-            let c513: T = c456 + c512;
-            let c514: T = c281 + c458;
-            let c515: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c299;
-            let c516: T = c487 * c515;
-            let c517: T = c461 + c516;
-            let c518: T = c332 * c515;
-            let c519: T = c463 + c518;
-            let c520: T = c60 * c515;
-            let c521: T = c465 + c520;
-            let c522: T = c333 * c515;
-            let c523: T = c467 + c522;
-            let c524: T = c140 * c515;
-            let c525: T = c469 + c524;
-            let c526: T = c299 * c515;
-            let c527: T = c471 + c526;
-            let c528: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c300;
-            let c529: T = c487 * c528;
-            let c530: T = c474 + c529;
-            let c531: T = c332 * c528;
-            let c532: T = c476 + c531;
-            let c533: T = c60 * c528;
-            let c534: T = c478 + c533;
-            let c535: T = c333 * c528;
-            let c536: T = c480 + c535;
-            let c537: T = c140 * c528;
-            let c538: T = c482 + c537;
-            let c539: T = c299 * c528;
-            let c540: T = c484 + c539;
-            let c541: T = c300 * c528;
-            let c542: T = c486 + c541;
-            let c543: T = c304 - c308;
-            let c544: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c543;
-            let c545: T = c490 + c544;
-            let c546: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c492;
-            let c547: T = c500 + c544;
-            let c548: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c502;
-            let c549: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c506;
-            let c550: T = c517 + c544;
-            let c551: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c519;
-            let c552: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c523;
-            let c553: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c527;
-            let c554: T = self.jac[3usize][0usize];
-            let c555: T = self.jac[3usize][1usize];
-            let c556: T = self.jac[3usize][2usize];
-            let c557: T = self.jac[3usize][3usize];
-            let c558: T = self.jac[3usize][4usize];
-            let c559: T = self.jac[3usize][5usize];
-            let c560: T = self.jac[3usize][6usize];
-            let c561: T = self.jac[3usize][7usize];
-            let c562: T = self.jac[3usize][8usize];
-            let c563: T = self.jac[3usize][9usize];
-            let c564: T = self.jac[3usize][10usize];
-            let c565: T = self.obs[3usize][0usize];
-            let c566: T = self.obs[3usize][1usize];
-            let c567: T = self.obs[3usize][2usize];
-            let c568: T = self.obs[3usize][3usize];
-            let c569: T = reference.track[3usize][0usize];
-            let c570: T = reference.track[3usize][1usize];
-            let c571: T = reference.track[3usize][2usize];
-            let c572: T = reference.track[3usize][3usize];
-            let c573: T = c332 * c554;
-            let c574: T = c312 + c573;
-            let c575: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c555;
-            let c576: T = c574 + c575;
-            let c577: T = c60 * c554;
-            let c578: T = c314 + c577;
-            let c579: T = c333 * c554;
-            let c580: T = c317 + c579;
-            let c581: T = c575 + c580;
-            let c582: T = c140 * c554;
-            let c583: T = c319 + c582;
-            let c584: T = c299 * c554;
-            let c585: T = c295 + c584;
-            let c586: T = c575 + c585;
-            let c587: T = c559 + c586;
-            let c588: T = c300 * c554;
-            let c589: T = c296 + c588;
-            let c590: T = c560 + c589;
-            let c591: T = c332 * c556;
-            let c592: T = c323 + c591;
-            let c593: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c557;
-            let c594: T = c592 + c593;
-            let c595: T = c60 * c556;
-            let c596: T = c325 + c595;
-            let c597: T = c333 * c556;
-            let c598: T = c328 + c597;
-            let c599: T = c593 + c598;
-            let c600: T = c140 * c556;
-            let c601: T = c330 + c600;
-            let c602: T = c299 * c556;
-            let c603: T = c297 + c602;
-            let c604: T = c593 + c603;
-            let c605: T = c561 + c604;
-            let c606: T = c300 * c556;
-            let c607: T = c298 + c606;
-            let c608: T = c562 + c607;
-            let c609: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c558;
+            let c372: T = self.obs[2][0] - reference.track[2][0];
+            let c373: T = T::constant(10.0) * c312;
+            let c378: T = T::constant(10.0) * c314;
+            let c385: T = T::constant(10.0) * c317;
+            let c394: T = T::constant(10.0) * c319;
+            let c405: T = T::constant(10.0) * c295;
+            let c415: T = T::constant(10.0) * c296;
+            let c426: T = self.obs[2][1] - reference.track[2][1];
+            let c427: T = T::constant(10.0) * c323;
+            let c432: T = T::constant(10.0) * c325;
+            let c439: T = T::constant(10.0) * c328;
+            let c448: T = T::constant(10.0) * c330;
+            let c459: T = T::constant(10.0) * c297;
+            let c472: T = T::constant(10.0) * c298;
+            let c487: T = self.obs[2][2] - reference.track[2][2];
+            let c488: T = T::constant(2.0) * c332;
+            let c498: T = T::constant(2.0) * c333;
+            let c515: T = T::constant(2.0) * c299;
+            let c528: T = T::constant(2.0) * c300;
+            let c544: T = T::constant(0.2) * (self.obs[2][3] - reference.track[2][3]);
+            let c554: T = self.jac[3][0];
+            let c556: T = self.jac[3][2];
+            let c575: T = T::constant(0.1) * self.jac[3][1];
+            let c576: T = c312 + c332 * c554 + c575;
+            let c578: T = c314 + c60 * c554;
+            let c581: T = c575 + (c317 + c333 * c554);
+            let c583: T = c319 + c140 * c554;
+            let c587: T = self.jac[3][5] + (c575 + (c295 + c299 * c554));
+            let c590: T = self.jac[3][6] + (c296 + c300 * c554);
+            let c593: T = T::constant(0.1) * self.jac[3][3];
+            let c594: T = c323 + c332 * c556 + c593;
+            let c596: T = c325 + c60 * c556;
+            let c599: T = c593 + (c328 + c333 * c556);
+            let c601: T = c330 + c140 * c556;
+            let c605: T = self.jac[3][7] + (c593 + (c297 + c299 * c556));
+            let c608: T = self.jac[3][8] + (c298 + c300 * c556);
+            let c609: T = T::constant(0.1) * self.jac[3][4];
             let c610: T = c332 + c609;
             let c611: T = c333 + c609;
-            let c612: T = c299 + c609;
-            let c613: T = c563 + c612;
-            let c614: T = c300 + c564;
-            let c653: T = c565 - c569;
-            let c654: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c576;
-            let c655: T = c653 * c654;
-            let c656: T = c545 + c655;
-            let c657: T = c576 * c654;
-            let c658: T = c546 + c657;
-            let c659: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c578;
-            let c660: T = c653 * c659;
-            let c661: T = c494 + c660;
-            let c662: T = c576 * c659;
-            let c663: T = c496 + c662;
-            let c664: T = c578 * c659;
-            let c665: T = c497 + c664;
-            let c666: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c581;
-            let c667: T = c653 * c666;
-            let c668: T = c547 + c667;
-            let c669: T = c576 * c666;
-            let c670: T = c548 + c669;
-            let c671: T = c578 * c666;
-            let c672: T = c504 + c671;
-            let c673: T = c581 * c666;
-            let c674: T = c549 + c673;
-            let c675: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c583;
-            let c676: T = c653 * c675;
-            let c677: T = c508 + c676;
-            let c678: T = c576 * c675;
-            let c679: T = c510 + c678;
-            let c680: T = c578 * c675;
-            let c681: T = c511 + c680;
-            let c682: T = c581 * c675;
-            let c683: T = c513 + c682;
-            let c684: T = c583 * c675;
-            let c685: T = c514 + c684;
-            let c686: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c587;
-            let c687: T = c653 * c686;
-            let c688: T = c550 + c687;
-            let c689: T = c576 * c686;
-            let c690: T = c551 + c689;
-            let c691: T = c578 * c686;
-            let c692: T = c521 + c691;
-            let c693: T = c581 * c686;
-            let c694: T = c552 + c693;
-            let c695: T = c583 * c686;
-            let c696: T = c525 + c695;
-            let c697: T = c587 * c686;
-            let c698: T = c553 + c697;
-            let c699: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c590;
-            let c700: T = c653 * c699;
-            let c701: T = c530 + c700;
-            let c702: T = c576 * c699;
-            let c703: T = c532 + c702;
-            let c704: T = c578 * c699;
-            let c705: T = c534 + c704;
-            let c706: T = c581 * c699;
-            let c707: T = c536 + c706;
-            let c708: T = c583 * c699;
-            let c709: T = c538 + c708;
-            let c710: T = c587 * c699;
-            let c711: T = c540 + c710;
-            let c712: T = c590 * c699;
-            let c713: T = c542 + c712;
-            let c714: T = c566 - c570;
-            let c715: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c594;
-            let c716: T = c714 * c715;
-            let c717: T = c656 + c716;
-            let c718: T = c594 * c715;
-            let c719: T = c658 + c718;
-            let c720: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c596;
-            let c721: T = c714 * c720;
-            let c722: T = c661 + c721;
-            let c723: T = c594 * c720;
-            let c724: T = c663 + c723;
-            let c725: T = c596 * c720;
-            let c726: T = c665 + c725;
-            let c727: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c599;
-            let c728: T = c714 * c727;
-            let c729: T = c668 + c728;
-            let c730: T = c594 * c727;
-            let c731: T = c670 + c730;
-            let c732: T = c596 * c727;
-            let c733: T = c672 + c732;
-            let c734: T = c599 * c727;
-            let c735: T = c674 + c734;
-            let c736: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c601;
-            let c737: T = c714 * c736;
-            let c738: T = c677 + c737;
-            let c739: T = c594 * c736;
-            let c740: T = c679 + c739;
-            let c741: T = c596 * c736;
-            let c742: T = c681 + c741;
-            let c743: T = c599 * c736;
-            let c744: T = c683 + c743;
-            let c745: T = c601 * c736;
-            let c746: T = c685 + c745;
-            let c747: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c605;
-            let c748: T = c714 * c747;
-            let c749: T = c688 + c748;
-            let c750: T = c594 * c747;
-            let c751: T = c690 + c750;
-            let c752: T = c596 * c747;
-            let c753: T = c692 + c752;
-            let c754: T = c599 * c747;
-            let c755: T = c694 + c754;
-            let c756: T = c601 * c747;
-            let c757: T = c696 + c756;
-            let c758: T = c605 * c747;
-            let c759: T = c698 + c758;
-            let c760: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c608;
-            let c761: T = c714 * c760;
-            let c762: T = c701 + c761;
-            let c763: T = c594 * c760;
-            let c764: T = c703 + c763;
-            let c765: T = c596 * c760;
-            let c766: T = c705 + c765;
-            let c767: T = c599 * c760;
-            let c768: T = c707 + c767;
-            let c769: T = c601 * c760;
-            let c770: T = c709 + c769;
-            let c771: T = c605 * c760;
-            let c772: T = c711 + c771;
-            let c773: T = c608 * c760;
-            let c774: T = c713 + c773;
-            let c775: T = c567 - c571;
-            let c776: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c610;
-            let c777: T = c775 * c776;
-            let c778: T = c717 + c777;
-            let c779: T = c610 * c776;
-            let c780: T = c719 + c779;
-            let c781: T = c117 * c775;
-            let c782: T = c722 + c781;
-            let c783: T = c117 * c610;
-            let c784: T = c724 + c783;
-            let c785: T = c122 + c726;
-            let c786: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c611;
-            let c787: T = c775 * c786;
-            let c788: T = c729 + c787;
-            let c789: T = c610 * c786;
-            let c790: T = c731 + c789;
-            let c791: T = c60 * c786;
-            let c792: T = c733 + c791;
-            let c793: T = c611 * c786;
-            let c794: T = c735 + c793;
-            let c795: T = c272 * c775;
-            let c796: T = c738 + c795;
-            let c797: T = c272 * c610;
-            let c798: T = c740 + c797;
-            let c799: T = c277 + c742;
-            let c800: T = c272 * c611;
-            let c801: T = c744 + c800;
-            let c802: T = c281 + c746;
-            let c803: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c613;
-            let c804: T = c775 * c803;
-            let c805: T = c749 + c804;
-            let c806: T = c610 * c803;
-            let c807: T = c751 + c806;
-            let c808: T = c60 * c803;
-            let c809: T = c753 + c808;
-            let c810: T = c611 * c803;
-            let c811: T = c755 + c810;
-            let c812: T = c140 * c803;
-            let c813: T = c757 + c812;
-            let c814: T = c613 * c803;
-            let c815: T = c759 + c814;
-            let c816: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c614;
-            let c817: T = c775 * c816;
-            let c818: T = c762 + c817;
-            let c819: T = c610 * c816;
-            let c820: T = c764 + c819;
-            let c821: T = c60 * c816;
-            let c822: T = c766 + c821;
-            let c823: T = c611 * c816;
-            let c824: T = c768 + c823;
-            let c825: T = c140 * c816;
-            let c826: T = c770 + c825;
-            let c827: T = c613 * c816;
-            let c828: T = c772 + c827;
-            let c829: T = c614 * c816;
-            let c830: T = c774 + c829;
-            let c831: T = c568 - c572;
-            let c832: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c831;
-            let c833: T = c778 + c832;
-            let c834: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c780;
-            let c835: T = c788 + c832;
-            let c836: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c790;
-            let c837: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c794;
-            let c838: T = <T as ::mpc_runtime::Scalar>::constant(0.4) * c831;
-            let c839: T = c805 + c838;
-            let c841: T = c807
-                + <T as ::mpc_runtime::Scalar>::constant(0.04000000000000001);
-            let c842: T = c811
-                + <T as ::mpc_runtime::Scalar>::constant(0.04000000000000001);
-            let c844: T = c815
-                + <T as ::mpc_runtime::Scalar>::constant(0.08000000000000002);
-            let c845: T = self.jac[4usize][0usize];
-            let c846: T = self.jac[4usize][1usize];
-            let c847: T = self.jac[4usize][2usize];
-            let c848: T = self.jac[4usize][3usize];
-            let c849: T = self.jac[4usize][4usize];
-            let c850: T = self.jac[4usize][5usize];
-            let c851: T = self.jac[4usize][6usize];
-            let c852: T = self.jac[4usize][7usize];
-            let c853: T = self.jac[4usize][8usize];
-            let c854: T = self.jac[4usize][9usize];
-            let c855: T = self.jac[4usize][10usize];
-            let c856: T = self.obs[4usize][0usize];
-            let c857: T = self.obs[4usize][1usize];
-            let c858: T = self.obs[4usize][2usize];
-            let c859: T = self.obs[4usize][3usize];
-            let c860: T = reference.track[4usize][0usize];
-            let c861: T = reference.track[4usize][1usize];
-            let c862: T = reference.track[4usize][2usize];
-            let c863: T = reference.track[4usize][3usize];
-            let c864: T = c610 * c845;
-            let c865: T = c576 + c864;
-            let c866: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c846;
-            let c867: T = c865 + c866;
-            let c868: T = c60 * c845;
-            let c869: T = c578 + c868;
-            let c870: T = c611 * c845;
-            let c871: T = c581 + c870;
-            let c872: T = c866 + c871;
-            let c873: T = c140 * c845;
-            let c874: T = c583 + c873;
-            let c875: T = c613 * c845;
-            let c876: T = c587 + c875;
-            let c877: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c846;
-            let c878: T = c876 + c877;
-            let c879: T = c850 + c878;
-            let c880: T = c614 * c845;
-            let c881: T = c590 + c880;
-            let c882: T = c851 + c881;
-            let c883: T = c610 * c847;
-            let c884: T = c594 + c883;
-            let c885: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c848;
-            let c886: T = c884 + c885;
-            let c887: T = c60 * c847;
-            let c888: T = c596 + c887;
-            let c889: T = c611 * c847;
-            let c890: T = c599 + c889;
-            let c891: T = c885 + c890;
-            let c892: T = c140 * c847;
-            let c893: T = c601 + c892;
-            let c894: T = c613 * c847;
-            let c895: T = c605 + c894;
-            let c896: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c848;
-            let c897: T = c895 + c896;
-            let c898: T = c852 + c897;
-            let c899: T = c614 * c847;
-            let c900: T = c608 + c899;
-            let c901: T = c853 + c900;
-            let c902: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c849;
+            let c613: T = self.jac[3][9] + (c299 + c609);
+            let c614: T = c300 + self.jac[3][10];
+            let c653: T = self.obs[3][0] - reference.track[3][0];
+            let c654: T = T::constant(10.0) * c576;
+            let c659: T = T::constant(10.0) * c578;
+            let c666: T = T::constant(10.0) * c581;
+            let c675: T = T::constant(10.0) * c583;
+            let c686: T = T::constant(10.0) * c587;
+            let c699: T = T::constant(10.0) * c590;
+            let c714: T = self.obs[3][1] - reference.track[3][1];
+            let c715: T = T::constant(10.0) * c594;
+            let c720: T = T::constant(10.0) * c596;
+            let c727: T = T::constant(10.0) * c599;
+            let c736: T = T::constant(10.0) * c601;
+            let c747: T = T::constant(10.0) * c605;
+            let c760: T = T::constant(10.0) * c608;
+            let c775: T = self.obs[3][2] - reference.track[3][2];
+            let c776: T = T::constant(2.0) * c610;
+            let c786: T = T::constant(2.0) * c611;
+            let c803: T = T::constant(2.0) * c613;
+            let c816: T = T::constant(2.0) * c614;
+            let c831: T = self.obs[3][3] - reference.track[3][3];
+            let c832: T = T::constant(0.2) * c831;
+            let c845: T = self.jac[4][0];
+            let c846: T = self.jac[4][1];
+            let c847: T = self.jac[4][2];
+            let c848: T = self.jac[4][3];
+            let c849: T = self.jac[4][4];
+            let c866: T = T::constant(0.1) * c846;
+            let c867: T = c576 + c610 * c845 + c866;
+            let c869: T = c578 + c60 * c845;
+            let c872: T = c866 + (c581 + c611 * c845);
+            let c874: T = c583 + c140 * c845;
+            let c879: T = self.jac[4][5]
+                + (c587 + c613 * c845 + T::constant(0.2) * c846);
+            let c882: T = self.jac[4][6] + (c590 + c614 * c845);
+            let c885: T = T::constant(0.1) * c848;
+            let c886: T = c594 + c610 * c847 + c885;
+            let c888: T = c596 + c60 * c847;
+            let c891: T = c885 + (c599 + c611 * c847);
+            let c893: T = c601 + c140 * c847;
+            let c898: T = self.jac[4][7]
+                + (c605 + c613 * c847 + T::constant(0.2) * c848);
+            let c901: T = self.jac[4][8] + (c608 + c614 * c847);
+            let c902: T = T::constant(0.1) * c849;
             let c903: T = c610 + c902;
             let c904: T = c611 + c902;
-            let c905: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c849;
-            let c906: T = c613 + c905;
-            let c907: T = c854 + c906;
-            let c908: T = c614 + c855;
-            let c948: T = c856 - c860;
-            let c949: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c867;
-            let c950: T = c948 * c949;
-            let c951: T = c833 + c950;
-            let c952: T = c867 * c949;
-            let c953: T = c834 + c952;
-            let c954: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c869;
-            let c955: T = c948 * c954;
-            let c956: T = c782 + c955;
-            let c957: T = c867 * c954;
-            let c958: T = c784 + c957;
-            let c959: T = c869 * c954;
-            let c960: T = c785 + c959;
-            let c961: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c872;
-            let c962: T = c948 * c961;
-            let c963: T = c835 + c962;
-            let c964: T = c867 * c961;
-            let c965: T = c836 + c964;
-            let c966: T = c869 * c961;
-            let c967: T = c792 + c966;
-            let c968: T = c872 * c961;
-            let c969: T = c837 + c968;
-            let c970: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c874;
-            let c971: T = c948 * c970;
-            let c972: T = c796 + c971;
-            let c973: T = c867 * c970;
-            let c974: T = c798 + c973;
-            let c975: T = c869 * c970;
-            let c976: T = c799 + c975;
-            let c977: T = c872 * c970;
-            let c978: T = c801 + c977;
-            let c979: T = c874 * c970;
-            let c980: T = c802 + c979;
-            let c981: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c879;
-            let c982: T = c948 * c981;
-            let c983: T = c839 + c982;
-            let c984: T = c867 * c981;
-            let c985: T = c841 + c984;
-            let c986: T = c869 * c981;
-            let c987: T = c809 + c986;
-            let c988: T = c872 * c981;
-            let c989: T = c842 + c988;
-            let c990: T = c874 * c981;
-            let c991: T = c813 + c990;
-            let c992: T = c879 * c981;
-            let c993: T = c844 + c992;
-            let c994: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c882;
-            let c995: T = c948 * c994;
-            let c996: T = c818 + c995;
-            let c997: T = c867 * c994;
-            let c998: T = c820 + c997;
-            let c999: T = c869 * c994;
-            let c1000: T = c822 + c999;
-            let c1001: T = c872 * c994;
-            let c1002: T = c824 + c1001;
-            let c1003: T = c874 * c994;
-            let c1004: T = c826 + c1003;
-            let c1005: T = c879 * c994;
-            let c1006: T = c828 + c1005;
-            let c1007: T = c882 * c994;
-            let c1008: T = c830 + c1007;
-            let c1009: T = c857 - c861;
-            let c1010: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c886;
-            let c1011: T = c1009 * c1010;
-            let c1012: T = c951 + c1011;
-            let c1013: T = c886 * c1010;
-            let c1014: T = c953 + c1013;
-            let c1015: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c888;
-            let c1016: T = c1009 * c1015;
-            let c1017: T = c956 + c1016;
-            let c1018: T = c886 * c1015;
-            let c1019: T = c958 + c1018;
-            let c1020: T = c888 * c1015;
-            let c1021: T = c960 + c1020;
-            let c1022: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c891;
-            let c1023: T = c1009 * c1022;
-            let c1024: T = c963 + c1023;
-            let c1025: T = c886 * c1022;
-            let c1026: T = c965 + c1025;
-            let c1027: T = c888 * c1022;
-            let c1028: T = c967 + c1027;
-            let c1029: T = c891 * c1022;
-            let c1030: T = c969 + c1029;
-            let c1031: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c893;
-            let c1032: T = c1009 * c1031;
-            let c1033: T = c972 + c1032;
-            let c1034: T = c886 * c1031;
-            let c1035: T = c974 + c1034;
-            let c1036: T = c888 * c1031;
-            let c1037: T = c976 + c1036;
-            let c1038: T = c891 * c1031;
-            let c1039: T = c978 + c1038;
-            let c1040: T = c893 * c1031;
-            let c1041: T = c980 + c1040;
-            let c1042: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c898;
-            let c1043: T = c1009 * c1042;
-            let c1044: T = c983 + c1043;
-            let c1045: T = c886 * c1042;
-            let c1046: T = c985 + c1045;
-            let c1047: T = c888 * c1042;
-            let c1048: T = c987 + c1047;
-            let c1049: T = c891 * c1042;
-            let c1050: T = c989 + c1049;
-            let c1051: T = c893 * c1042;
-            let c1052: T = c991 + c1051;
-            let c1053: T = c898 * c1042;
-            let c1054: T = c993 + c1053;
-            let c1055: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c901;
-            let c1056: T = c1009 * c1055;
-            let c1057: T = c996 + c1056;
-            let c1058: T = c886 * c1055;
-            let c1059: T = c998 + c1058;
-            let c1060: T = c888 * c1055;
-            let c1061: T = c1000 + c1060;
-            let c1062: T = c891 * c1055;
-            let c1063: T = c1002 + c1062;
-            let c1064: T = c893 * c1055;
-            let c1065: T = c1004 + c1064;
-            let c1066: T = c898 * c1055;
-            let c1067: T = c1006 + c1066;
-            let c1068: T = c901 * c1055;
-            let c1069: T = c1008 + c1068;
-            let c1070: T = c858 - c862;
-            let c1071: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c903;
-            let c1072: T = c1070 * c1071;
-            let c1073: T = c1012 + c1072;
-            let c1074: T = c903 * c1071;
-            let c1075: T = c1014 + c1074;
-            let c1076: T = c117 * c1070;
-            let c1077: T = c1017 + c1076;
-            let c1078: T = c117 * c903;
-            let c1079: T = c1019 + c1078;
-            let c1080: T = c122 + c1021;
-            let c1081: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c904;
-            let c1082: T = c1070 * c1081;
-            let c1083: T = c1024 + c1082;
-            let c1084: T = c903 * c1081;
-            let c1085: T = c1026 + c1084;
-            let c1086: T = c60 * c1081;
-            let c1087: T = c1028 + c1086;
-            let c1088: T = c904 * c1081;
-            let c1089: T = c1030 + c1088;
-            let c1090: T = c272 * c1070;
-            let c1091: T = c1033 + c1090;
-            let c1092: T = c272 * c903;
-            let c1093: T = c1035 + c1092;
-            let c1094: T = c277 + c1037;
-            let c1095: T = c272 * c904;
-            let c1096: T = c1039 + c1095;
-            let c1097: T = c281 + c1041;
-            let c1098: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c907;
-            let c1099: T = c1070 * c1098;
-            let c1100: T = c1044 + c1099;
-            let c1101: T = c903 * c1098;
-            let c1102: T = c1046 + c1101;
-            let c1103: T = c60 * c1098;
-            let c1104: T = c1048 + c1103;
-            let c1105: T = c904 * c1098;
-            let c1106: T = c1050 + c1105;
-            let c1107: T = c140 * c1098;
-            let c1108: T = c1052 + c1107;
-            let c1109: T = c907 * c1098;
-            let c1110: T = c1054 + c1109;
-            let c1111: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c908;
-            let c1112: T = c1070 * c1111;
-            let c1113: T = c1057 + c1112;
-            let c1114: T = c903 * c1111;
-            let c1115: T = c1059 + c1114;
-            let c1116: T = c60 * c1111;
-            let c1117: T = c1061 + c1116;
-            let c1118: T = c904 * c1111;
-            let c1119: T = c1063 + c1118;
-            let c1120: T = c140 * c1111;
-            let c1121: T = c1065 + c1120;
-            let c1122: T = c907 * c1111;
-            let c1123: T = c1067 + c1122;
-            let c1124: T = c908 * c1111;
-            let c1125: T = c1069 + c1124;
-            let c1126: T = c859 - c863;
-            let c1127: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c1126;
-            let c1128: T = c1073 + c1127;
-            let c1129: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c1075;
-            let c1130: T = c1083 + c1127;
-            let c1131: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c1085;
-            let c1132: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c1089;
-            let c1133: T = <T as ::mpc_runtime::Scalar>::constant(0.6000000000000001)
-                * c1126;
-            let c1134: T = c1100 + c1133;
-            let c1136: T = c1102
-                + <T as ::mpc_runtime::Scalar>::constant(0.06000000000000001);
-            let c1137: T = c1106
-                + <T as ::mpc_runtime::Scalar>::constant(0.06000000000000001);
-            let c1139: T = c1110
-                + <T as ::mpc_runtime::Scalar>::constant(0.18000000000000005);
-            let c1140: T = self.jac[5usize][0usize];
-            let c1141: T = self.jac[5usize][1usize];
-            let c1142: T = self.jac[5usize][2usize];
-            let c1143: T = self.jac[5usize][3usize];
-            let c1144: T = self.jac[5usize][4usize];
-            let c1145: T = self.jac[5usize][5usize];
-            let c1146: T = self.jac[5usize][6usize];
-            let c1147: T = self.jac[5usize][7usize];
-            let c1148: T = self.jac[5usize][8usize];
-            let c1149: T = self.jac[5usize][9usize];
-            let c1150: T = self.jac[5usize][10usize];
-            let c1151: T = self.obs[5usize][0usize];
-            let c1152: T = self.obs[5usize][1usize];
-            let c1153: T = self.obs[5usize][2usize];
-            let c1154: T = self.obs[5usize][3usize];
-            let c1155: T = reference.track[5usize][0usize];
-            let c1156: T = reference.track[5usize][1usize];
-            let c1157: T = reference.track[5usize][2usize];
-            let c1158: T = reference.track[5usize][3usize];
-            let c1159: T = c903 * c1140;
-            let c1160: T = c867 + c1159;
-            let c1161: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1141;
-            let c1162: T = c1160 + c1161;
-            let c1163: T = c60 * c1140;
-            let c1164: T = c869 + c1163;
-            let c1165: T = c904 * c1140;
-            let c1166: T = c872 + c1165;
-            let c1167: T = c1161 + c1166;
-            let c1168: T = c140 * c1140;
-            let c1169: T = c874 + c1168;
-            let c1170: T = c907 * c1140;
-            let c1171: T = c879 + c1170;
-            let c1172: T = <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004)
-                * c1141;
-            let c1173: T = c1171 + c1172;
-            let c1174: T = c1145 + c1173;
-            let c1175: T = c908 * c1140;
-            let c1176: T = c882 + c1175;
-            let c1177: T = c1146 + c1176;
-            let c1178: T = c903 * c1142;
-            let c1179: T = c886 + c1178;
-            let c1180: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1143;
-            let c1181: T = c1179 + c1180;
-            let c1182: T = c60 * c1142;
-            let c1183: T = c888 + c1182;
-            let c1184: T = c904 * c1142;
-            let c1185: T = c891 + c1184;
-            let c1186: T = c1180 + c1185;
-            let c1187: T = c140 * c1142;
-            let c1188: T = c893 + c1187;
-            let c1189: T = c907 * c1142;
-            let c1190: T = c898 + c1189;
-            let c1191: T = <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004)
-                * c1143;
-            let c1192: T = c1190 + c1191;
-            let c1193: T = c1147 + c1192;
-            let c1194: T = c908 * c1142;
-            let c1195: T = c901 + c1194;
-            let c1196: T = c1148 + c1195;
-            let c1197: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1144;
+            let c907: T = self.jac[4][9] + (c613 + T::constant(0.2) * c849);
+            let c908: T = c614 + self.jac[4][10];
+            let c948: T = self.obs[4][0] - reference.track[4][0];
+            let c949: T = T::constant(10.0) * c867;
+            let c954: T = T::constant(10.0) * c869;
+            let c961: T = T::constant(10.0) * c872;
+            let c970: T = T::constant(10.0) * c874;
+            let c981: T = T::constant(10.0) * c879;
+            let c994: T = T::constant(10.0) * c882;
+            let c1009: T = self.obs[4][1] - reference.track[4][1];
+            let c1010: T = T::constant(10.0) * c886;
+            let c1015: T = T::constant(10.0) * c888;
+            let c1022: T = T::constant(10.0) * c891;
+            let c1031: T = T::constant(10.0) * c893;
+            let c1042: T = T::constant(10.0) * c898;
+            let c1055: T = T::constant(10.0) * c901;
+            let c1070: T = self.obs[4][2] - reference.track[4][2];
+            let c1071: T = T::constant(2.0) * c903;
+            let c1081: T = T::constant(2.0) * c904;
+            let c1098: T = T::constant(2.0) * c907;
+            let c1111: T = T::constant(2.0) * c908;
+            let c1126: T = self.obs[4][3] - reference.track[4][3];
+            let c1127: T = T::constant(0.2) * c1126;
+            let c1140: T = self.jac[5][0];
+            let c1141: T = self.jac[5][1];
+            let c1142: T = self.jac[5][2];
+            let c1143: T = self.jac[5][3];
+            let c1144: T = self.jac[5][4];
+            let c1161: T = T::constant(0.1) * c1141;
+            let c1162: T = c867 + c903 * c1140 + c1161;
+            let c1164: T = c869 + c60 * c1140;
+            let c1167: T = c1161 + (c872 + c904 * c1140);
+            let c1169: T = c874 + c140 * c1140;
+            let c1174: T = self.jac[5][5]
+                + (c879 + c907 * c1140 + T::constant(0.30000000000000004) * c1141);
+            let c1177: T = self.jac[5][6] + (c882 + c908 * c1140);
+            let c1180: T = T::constant(0.1) * c1143;
+            let c1181: T = c886 + c903 * c1142 + c1180;
+            let c1183: T = c888 + c60 * c1142;
+            let c1186: T = c1180 + (c891 + c904 * c1142);
+            let c1188: T = c893 + c140 * c1142;
+            let c1193: T = self.jac[5][7]
+                + (c898 + c907 * c1142 + T::constant(0.30000000000000004) * c1143);
+            let c1196: T = self.jac[5][8] + (c901 + c908 * c1142);
+            let c1197: T = T::constant(0.1) * c1144;
             let c1198: T = c903 + c1197;
             let c1199: T = c904 + c1197;
-            let c1200: T = <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004)
-                * c1144;
-            let c1201: T = c907 + c1200;
-            let c1202: T = c1149 + c1201;
-            let c1203: T = c908 + c1150;
-            let c1241: T = c1151 - c1155;
-            let c1242: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1162;
-            let c1243: T = c1241 * c1242;
-            let c1244: T = c1128 + c1243;
-            let c1245: T = c1162 * c1242;
-            let c1246: T = c1129 + c1245;
-            let c1247: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1164;
-            let c1248: T = c1241 * c1247;
-            let c1249: T = c1077 + c1248;
-            let c1250: T = c1162 * c1247;
-            let c1251: T = c1079 + c1250;
-            let c1252: T = c1164 * c1247;
-            let c1253: T = c1080 + c1252;
-            let c1254: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1167;
-            let c1255: T = c1241 * c1254;
-            let c1256: T = c1130 + c1255;
-            let c1257: T = c1162 * c1254;
-            let c1258: T = c1131 + c1257;
-            let c1259: T = c1164 * c1254;
-            let c1260: T = c1087 + c1259;
-            let c1261: T = c1167 * c1254;
-            let c1262: T = c1132 + c1261;
-            let c1263: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1169;
-            let c1264: T = c1241 * c1263;
-            let c1265: T = c1091 + c1264;
-            let c1266: T = c1162 * c1263;
-            let c1267: T = c1093 + c1266;
-            let c1268: T = c1164 * c1263;
-            let c1269: T = c1094 + c1268;
-            let c1270: T = c1167 * c1263;
-            let c1271: T = c1096 + c1270;
-            let c1272: T = c1169 * c1263;
-            let c1273: T = c1097 + c1272;
-            let c1274: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1174;
-            let c1275: T = c1241 * c1274;
-            let c1276: T = c1134 + c1275;
-            let c1277: T = c1162 * c1274;
-            let c1278: T = c1136 + c1277;
-            let c1279: T = c1164 * c1274;
-            let c1280: T = c1104 + c1279;
-            let c1281: T = c1167 * c1274;
-            let c1282: T = c1137 + c1281;
-            let c1283: T = c1169 * c1274;
-            let c1284: T = c1108 + c1283;
-            let c1285: T = c1174 * c1274;
-            let c1286: T = c1139 + c1285;
-            let c1287: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1177;
-            let c1288: T = c1241 * c1287;
-            let c1289: T = c1113 + c1288;
-            let c1290: T = c1162 * c1287;
-            let c1291: T = c1115 + c1290;
-            let c1292: T = c1164 * c1287;
-            let c1293: T = c1117 + c1292;
-            let c1294: T = c1167 * c1287;
-            let c1295: T = c1119 + c1294;
-            let c1296: T = c1169 * c1287;
-            let c1297: T = c1121 + c1296;
-            let c1298: T = c1174 * c1287;
-            let c1299: T = c1123 + c1298;
-            let c1300: T = c1177 * c1287;
-            let c1301: T = c1125 + c1300;
-            let c1302: T = c1152 - c1156;
-            let c1303: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1181;
-            let c1304: T = c1302 * c1303;
-            let c1305: T = c1244 + c1304;
-            let c1306: T = c1181 * c1303;
-            let c1307: T = c1246 + c1306;
-            let c1308: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1183;
-            let c1309: T = c1302 * c1308;
-            let c1310: T = c1249 + c1309;
-            let c1311: T = c1181 * c1308;
-            let c1312: T = c1251 + c1311;
-            let c1313: T = c1183 * c1308;
-            let c1314: T = c1253 + c1313;
-            let c1315: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1186;
-            let c1316: T = c1302 * c1315;
-            let c1317: T = c1256 + c1316;
-            let c1318: T = c1181 * c1315;
-            let c1319: T = c1258 + c1318;
-            let c1320: T = c1183 * c1315;
-            let c1321: T = c1260 + c1320;
-            let c1322: T = c1186 * c1315;
-            let c1323: T = c1262 + c1322;
-            let c1324: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1188;
-            let c1325: T = c1302 * c1324;
-            let c1326: T = c1265 + c1325;
-            let c1327: T = c1181 * c1324;
-            let c1328: T = c1267 + c1327;
-            let c1329: T = c1183 * c1324;
-            let c1330: T = c1269 + c1329;
-            let c1331: T = c1186 * c1324;
-            let c1332: T = c1271 + c1331;
-            let c1333: T = c1188 * c1324;
-            let c1334: T = c1273 + c1333;
-            let c1335: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1193;
-            let c1336: T = c1302 * c1335;
-            let c1337: T = c1276 + c1336;
-            let c1338: T = c1181 * c1335;
-            let c1339: T = c1278 + c1338;
-            let c1340: T = c1183 * c1335;
-            let c1341: T = c1280 + c1340;
-            let c1342: T = c1186 * c1335;
-            let c1343: T = c1282 + c1342;
-            let c1344: T = c1188 * c1335;
-            let c1345: T = c1284 + c1344;
-            let c1346: T = c1193 * c1335;
-            let c1347: T = c1286 + c1346;
-            let c1348: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1196;
-            let c1349: T = c1302 * c1348;
-            let c1350: T = c1289 + c1349;
-            let c1351: T = c1181 * c1348;
-            let c1352: T = c1291 + c1351;
-            let c1353: T = c1183 * c1348;
-            let c1354: T = c1293 + c1353;
-            let c1355: T = c1186 * c1348;
-            let c1356: T = c1295 + c1355;
-            let c1357: T = c1188 * c1348;
-            let c1358: T = c1297 + c1357;
-            let c1359: T = c1193 * c1348;
-            let c1360: T = c1299 + c1359;
-            let c1361: T = c1196 * c1348;
-            let c1362: T = c1301 + c1361;
-            let c1363: T = c1153 - c1157;
-            let c1364: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c1198;
-            let c1365: T = c1363 * c1364;
-            let c1366: T = c1305 + c1365;
-            let c1367: T = c1198 * c1364;
-            let c1368: T = c1307 + c1367;
-            let c1369: T = c117 * c1363;
-            let c1370: T = c1310 + c1369;
-            let c1371: T = c117 * c1198;
-            let c1372: T = c1312 + c1371;
-            let c1373: T = c122 + c1314;
-            let c1374: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c1199;
-            let c1375: T = c1363 * c1374;
-            let c1376: T = c1317 + c1375;
-            let c1377: T = c1198 * c1374;
-            let c1378: T = c1319 + c1377;
-            let c1379: T = c60 * c1374;
-            let c1380: T = c1321 + c1379;
-            let c1381: T = c1199 * c1374;
-            let c1382: T = c1323 + c1381;
-            let c1383: T = c272 * c1363;
-            let c1384: T = c1326 + c1383;
-            let c1385: T = c272 * c1198;
-            let c1386: T = c1328 + c1385;
-            let c1387: T = c277 + c1330;
-            let c1388: T = c272 * c1199;
-            let c1389: T = c1332 + c1388;
-            let c1390: T = c281 + c1334;
-            let c1391: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c1202;
-            let c1392: T = c1363 * c1391;
-            let c1393: T = c1337 + c1392;
-            let c1394: T = c1198 * c1391;
-            let c1395: T = c1339 + c1394;
-            let c1396: T = c60 * c1391;
-            let c1397: T = c1341 + c1396;
-            let c1398: T = c1199 * c1391;
-            let c1399: T = c1343 + c1398;
-            let c1400: T = c140 * c1391;
-            let c1401: T = c1345 + c1400;
-            let c1402: T = c1202 * c1391;
-            let c1403: T = c1347 + c1402;
-            let c1404: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c1203;
-            let c1405: T = c1363 * c1404;
-            let c1406: T = c1350 + c1405;
-            let c1407: T = c1198 * c1404;
-            let c1408: T = c1352 + c1407;
-            let c1409: T = c60 * c1404;
-            let c1410: T = c1354 + c1409;
-            let c1411: T = c1199 * c1404;
-            let c1412: T = c1356 + c1411;
-            let c1413: T = c140 * c1404;
-            let c1414: T = c1358 + c1413;
-            let c1415: T = c1202 * c1404;
-            let c1416: T = c1360 + c1415;
-            let c1417: T = c1203 * c1404;
-            let c1418: T = c1362 + c1417;
-            let c1419: T = c1154 - c1158;
-            let c1420: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c1419;
-            let c1421: T = c1366 + c1420;
-            let c1422: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c1368;
-            let c1423: T = c1376 + c1420;
-            let c1424: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c1378;
-            let c1425: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c1382;
-            let c1427: T = c1419 * <T as ::mpc_runtime::Scalar>::constant(0.8);
-            let c1428: T = c1393 + c1427;
-            let c1429: T = <T as ::mpc_runtime::Scalar>::constant(0.08000000000000002)
-                + c1395;
-            let c1430: T = <T as ::mpc_runtime::Scalar>::constant(0.08000000000000002)
-                + c1399;
-            let c1432: T = c1403
-                + <T as ::mpc_runtime::Scalar>::constant(0.32000000000000006);
-            let c1433: T = self.jac[6usize][0usize];
-            let c1434: T = self.jac[6usize][1usize];
-            let c1435: T = self.jac[6usize][2usize];
-            let c1436: T = self.jac[6usize][3usize];
-            let c1437: T = self.jac[6usize][4usize];
-            let c1438: T = self.jac[6usize][5usize];
-            let c1439: T = self.jac[6usize][6usize];
-            let c1440: T = self.jac[6usize][7usize];
-            let c1441: T = self.jac[6usize][8usize];
-            let c1442: T = self.jac[6usize][9usize];
-            let c1443: T = self.jac[6usize][10usize];
-            let c1444: T = self.obs[6usize][0usize];
-            let c1445: T = self.obs[6usize][1usize];
-            let c1446: T = self.obs[6usize][2usize];
-            let c1447: T = self.obs[6usize][3usize];
-            let c1448: T = reference.track[6usize][0usize];
-            let c1449: T = reference.track[6usize][1usize];
-            let c1450: T = reference.track[6usize][2usize];
-            let c1451: T = reference.track[6usize][3usize];
-            let c1452: T = c1198 * c1433;
-            let c1453: T = c1162 + c1452;
-            let c1454: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1434;
-            let c1455: T = c1453 + c1454;
-            let c1456: T = c60 * c1433;
-            let c1457: T = c1164 + c1456;
-            let c1458: T = c1199 * c1433;
-            let c1459: T = c1167 + c1458;
-            let c1460: T = c1454 + c1459;
-            let c1461: T = c140 * c1433;
-            let c1462: T = c1169 + c1461;
-            let c1463: T = c1202 * c1433;
-            let c1464: T = c1174 + c1463;
-            let c1465: T = <T as ::mpc_runtime::Scalar>::constant(0.4) * c1434;
-            let c1466: T = c1464 + c1465;
-            let c1467: T = c1438 + c1466;
-            let c1468: T = c1203 * c1433;
-            let c1469: T = c1177 + c1468;
-            let c1470: T = c1439 + c1469;
-            let c1471: T = c1198 * c1435;
-            let c1472: T = c1181 + c1471;
-            let c1473: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1436;
-            let c1474: T = c1472 + c1473;
-            let c1475: T = c60 * c1435;
-            let c1476: T = c1183 + c1475;
-            let c1477: T = c1199 * c1435;
-            let c1478: T = c1186 + c1477;
-            let c1479: T = c1473 + c1478;
-            let c1480: T = c140 * c1435;
-            let c1481: T = c1188 + c1480;
-            let c1482: T = c1202 * c1435;
-            let c1483: T = c1193 + c1482;
-            let c1484: T = <T as ::mpc_runtime::Scalar>::constant(0.4) * c1436;
-            let c1485: T = c1483 + c1484;
-            let c1486: T = c1440 + c1485;
-            let c1487: T = c1203 * c1435;
-            let c1488: T = c1196 + c1487;
-            let c1489: T = c1441 + c1488;
-            let c1490: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1437;
+            let c1202: T = self.jac[5][9]
+                + (c907 + T::constant(0.30000000000000004) * c1144);
+            let c1203: T = c908 + self.jac[5][10];
+            let c1241: T = self.obs[5][0] - reference.track[5][0];
+            let c1242: T = T::constant(10.0) * c1162;
+            let c1247: T = T::constant(10.0) * c1164;
+            let c1254: T = T::constant(10.0) * c1167;
+            let c1263: T = T::constant(10.0) * c1169;
+            let c1274: T = T::constant(10.0) * c1174;
+            let c1287: T = T::constant(10.0) * c1177;
+            let c1302: T = self.obs[5][1] - reference.track[5][1];
+            let c1303: T = T::constant(10.0) * c1181;
+            let c1308: T = T::constant(10.0) * c1183;
+            let c1315: T = T::constant(10.0) * c1186;
+            let c1324: T = T::constant(10.0) * c1188;
+            let c1335: T = T::constant(10.0) * c1193;
+            let c1348: T = T::constant(10.0) * c1196;
+            let c1363: T = self.obs[5][2] - reference.track[5][2];
+            let c1364: T = T::constant(2.0) * c1198;
+            let c1374: T = T::constant(2.0) * c1199;
+            let c1391: T = T::constant(2.0) * c1202;
+            let c1404: T = T::constant(2.0) * c1203;
+            let c1419: T = self.obs[5][3] - reference.track[5][3];
+            let c1420: T = T::constant(0.2) * c1419;
+            let c1433: T = self.jac[6][0];
+            let c1434: T = self.jac[6][1];
+            let c1435: T = self.jac[6][2];
+            let c1436: T = self.jac[6][3];
+            let c1437: T = self.jac[6][4];
+            let c1454: T = T::constant(0.1) * c1434;
+            let c1455: T = c1162 + c1198 * c1433 + c1454;
+            let c1457: T = c1164 + c60 * c1433;
+            let c1460: T = c1454 + (c1167 + c1199 * c1433);
+            let c1462: T = c1169 + c140 * c1433;
+            let c1467: T = self.jac[6][5]
+                + (c1174 + c1202 * c1433 + T::constant(0.4) * c1434);
+            let c1470: T = self.jac[6][6] + (c1177 + c1203 * c1433);
+            let c1473: T = T::constant(0.1) * c1436;
+            let c1474: T = c1181 + c1198 * c1435 + c1473;
+            let c1476: T = c1183 + c60 * c1435;
+            let c1479: T = c1473 + (c1186 + c1199 * c1435);
+            let c1481: T = c1188 + c140 * c1435;
+            let c1486: T = self.jac[6][7]
+                + (c1193 + c1202 * c1435 + T::constant(0.4) * c1436);
+            let c1489: T = self.jac[6][8] + (c1196 + c1203 * c1435);
+            let c1490: T = T::constant(0.1) * c1437;
             let c1491: T = c1198 + c1490;
             let c1492: T = c1199 + c1490;
-            let c1493: T = <T as ::mpc_runtime::Scalar>::constant(0.4) * c1437;
-            let c1494: T = c1202 + c1493;
-            let c1495: T = c1442 + c1494;
-            let c1496: T = c1203 + c1443;
-            let c1536: T = c1444 - c1448;
-            let c1537: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1455;
-            let c1538: T = c1536 * c1537;
-            let c1539: T = c1421 + c1538;
-            let c1540: T = c1455 * c1537;
-            let c1541: T = c1422 + c1540;
-            let c1542: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1457;
-            let c1543: T = c1536 * c1542;
-            let c1544: T = c1370 + c1543;
-            let c1545: T = c1455 * c1542;
-            let c1546: T = c1372 + c1545;
-            let c1547: T = c1457 * c1542;
-            let c1548: T = c1373 + c1547;
-            let c1549: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1460;
-            let c1550: T = c1536 * c1549;
-            let c1551: T = c1423 + c1550;
-            let c1552: T = c1455 * c1549;
-            let c1553: T = c1424 + c1552;
-            let c1554: T = c1457 * c1549;
-            let c1555: T = c1380 + c1554;
-            let c1556: T = c1460 * c1549;
-            let c1557: T = c1425 + c1556;
-            let c1558: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1462;
-            let c1559: T = c1536 * c1558;
-            let c1560: T = c1384 + c1559;
-            let c1561: T = c1455 * c1558;
-            let c1562: T = c1386 + c1561;
-            let c1563: T = c1457 * c1558;
-            let c1564: T = c1387 + c1563;
-            let c1565: T = c1460 * c1558;
-            let c1566: T = c1389 + c1565;
-            let c1567: T = c1462 * c1558;
-            let c1568: T = c1390 + c1567;
-            let c1569: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1467;
-            let c1570: T = c1536 * c1569;
-            let c1571: T = c1428 + c1570;
-            let c1572: T = c1455 * c1569;
-            let c1573: T = c1429 + c1572;
-            let c1574: T = c1457 * c1569;
-            let c1575: T = c1397 + c1574;
-            let c1576: T = c1460 * c1569;
-            let c1577: T = c1430 + c1576;
-            let c1578: T = c1462 * c1569;
-            let c1579: T = c1401 + c1578;
-            let c1580: T = c1467 * c1569;
-            let c1581: T = c1432 + c1580;
-            let c1582: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1470;
-            let c1583: T = c1536 * c1582;
-            let c1584: T = c1406 + c1583;
-            let c1585: T = c1455 * c1582;
-            let c1586: T = c1408 + c1585;
-            let c1587: T = c1457 * c1582;
-            let c1588: T = c1410 + c1587;
-            let c1589: T = c1460 * c1582;
-            let c1590: T = c1412 + c1589;
-            let c1591: T = c1462 * c1582;
-            let c1592: T = c1414 + c1591;
-            let c1593: T = c1467 * c1582;
-            let c1594: T = c1416 + c1593;
-            let c1595: T = c1470 * c1582;
-            let c1596: T = c1418 + c1595;
-            let c1597: T = c1445 - c1449;
-            let c1598: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1474;
-            let c1599: T = c1597 * c1598;
-            let c1600: T = c1539 + c1599;
-            let c1601: T = c1474 * c1598;
-            let c1602: T = c1541 + c1601;
-            let c1603: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1476;
-            let c1604: T = c1597 * c1603;
-            let c1605: T = c1544 + c1604;
-            let c1606: T = c1474 * c1603;
-            let c1607: T = c1546 + c1606;
-            let c1608: T = c1476 * c1603;
-            let c1609: T = c1548 + c1608;
-            let c1610: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1479;
-            let c1611: T = c1597 * c1610;
-            let c1612: T = c1551 + c1611;
-            let c1613: T = c1474 * c1610;
-            let c1614: T = c1553 + c1613;
-            let c1615: T = c1476 * c1610;
-            let c1616: T = c1555 + c1615;
-            let c1617: T = c1479 * c1610;
-            let c1618: T = c1557 + c1617;
-            let c1619: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1481;
-            let c1620: T = c1597 * c1619;
-            let c1621: T = c1560 + c1620;
-            let c1622: T = c1474 * c1619;
-            let c1623: T = c1562 + c1622;
-            let c1624: T = c1476 * c1619;
-            let c1625: T = c1564 + c1624;
-            let c1626: T = c1479 * c1619;
-            let c1627: T = c1566 + c1626;
-            let c1628: T = c1481 * c1619;
-            let c1629: T = c1568 + c1628;
-            let c1630: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1486;
-            let c1631: T = c1597 * c1630;
-            let c1632: T = c1571 + c1631;
-            let c1633: T = c1474 * c1630;
-            let c1634: T = c1573 + c1633;
-            let c1635: T = c1476 * c1630;
-            let c1636: T = c1575 + c1635;
-            let c1637: T = c1479 * c1630;
-            let c1638: T = c1577 + c1637;
-            let c1639: T = c1481 * c1630;
-            let c1640: T = c1579 + c1639;
-            let c1641: T = c1486 * c1630;
-            let c1642: T = c1581 + c1641;
-            let c1643: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1489;
-            let c1644: T = c1597 * c1643;
-            let c1645: T = c1584 + c1644;
-            let c1646: T = c1474 * c1643;
-            let c1647: T = c1586 + c1646;
-            let c1648: T = c1476 * c1643;
-            let c1649: T = c1588 + c1648;
-            let c1650: T = c1479 * c1643;
-            let c1651: T = c1590 + c1650;
-            let c1652: T = c1481 * c1643;
-            let c1653: T = c1592 + c1652;
-            let c1654: T = c1486 * c1643;
-            let c1655: T = c1594 + c1654;
-            let c1656: T = c1489 * c1643;
-            let c1657: T = c1596 + c1656;
-            let c1658: T = c1446 - c1450;
-            let c1659: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c1491;
-            let c1660: T = c1658 * c1659;
-            let c1661: T = c1600 + c1660;
-            let c1662: T = c1491 * c1659;
-            let c1663: T = c1602 + c1662;
-            let c1664: T = c117 * c1658;
-            let c1665: T = c1605 + c1664;
-            let c1666: T = c117 * c1491;
-            let c1667: T = c1607 + c1666;
-            let c1668: T = c122 + c1609;
-            let c1669: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c1492;
-            let c1670: T = c1658 * c1669;
-            let c1671: T = c1612 + c1670;
-            let c1672: T = c1491 * c1669;
-            let c1673: T = c1614 + c1672;
-            let c1674: T = c60 * c1669;
-            let c1675: T = c1616 + c1674;
-            let c1676: T = c1492 * c1669;
-            let c1677: T = c1618 + c1676;
-            let c1678: T = c272 * c1658;
-            let c1679: T = c1621 + c1678;
-            let c1680: T = c272 * c1491;
-            let c1681: T = c1623 + c1680;
-            let c1682: T = c277 + c1625;
-            let c1683: T = c272 * c1492;
-            let c1684: T = c1627 + c1683;
-            let c1685: T = c281 + c1629;
-            let c1686: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c1495;
-            let c1687: T = c1658 * c1686;
-            let c1688: T = c1632 + c1687;
-            let c1689: T = c1491 * c1686;
-            let c1690: T = c1634 + c1689;
-            let c1691: T = c60 * c1686;
-            let c1692: T = c1636 + c1691;
-            let c1693: T = c1492 * c1686;
-            let c1694: T = c1638 + c1693;
-            let c1695: T = c140 * c1686;
-            let c1696: T = c1640 + c1695;
-            let c1697: T = c1495 * c1686;
-            let c1698: T = c1642 + c1697;
-            let c1699: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c1496;
-            let c1700: T = c1658 * c1699;
-            let c1701: T = c1645 + c1700;
-            let c1702: T = c1491 * c1699;
-            let c1703: T = c1647 + c1702;
-            let c1704: T = c60 * c1699;
-            let c1705: T = c1649 + c1704;
-            let c1706: T = c1492 * c1699;
-            let c1707: T = c1651 + c1706;
-            let c1708: T = c140 * c1699;
-            let c1709: T = c1653 + c1708;
-            let c1710: T = c1495 * c1699;
-            let c1711: T = c1655 + c1710;
-            let c1712: T = c1496 * c1699;
-            let c1713: T = c1657 + c1712;
-            let c1714: T = c1447 - c1451;
-            let c1715: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c1714;
-            let c1716: T = c1661 + c1715;
-            let c1717: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c1663;
-            let c1718: T = c1671 + c1715;
-            let c1719: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c1673;
-            let c1720: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c1677;
-            let c1721: T = c1688 + c1714;
-            let c1722: T = <T as ::mpc_runtime::Scalar>::constant(0.1) + c1690;
-            let c1723: T = <T as ::mpc_runtime::Scalar>::constant(0.1) + c1694;
-            let c1724: T = <T as ::mpc_runtime::Scalar>::constant(0.5) + c1698;
-            let c1725: T = self.jac[7usize][0usize];
-            let c1726: T = self.jac[7usize][1usize];
-            let c1727: T = self.jac[7usize][2usize];
-            let c1728: T = self.jac[7usize][3usize];
-            let c1729: T = self.jac[7usize][4usize];
-            let c1730: T = self.jac[7usize][5usize];
-            let c1731: T = self.jac[7usize][6usize];
-            let c1732: T = self.jac[7usize][7usize];
-            let c1733: T = self.jac[7usize][8usize];
-            let c1734: T = self.jac[7usize][9usize];
-            let c1735: T = self.jac[7usize][10usize];
-            let c1736: T = self.obs[7usize][0usize];
-            let c1737: T = self.obs[7usize][1usize];
-            let c1738: T = self.obs[7usize][2usize];
-            let c1739: T = self.obs[7usize][3usize];
-            let c1740: T = reference.track[7usize][0usize];
-            let c1741: T = reference.track[7usize][1usize];
-            let c1742: T = reference.track[7usize][2usize];
-            let c1743: T = reference.track[7usize][3usize];
-            let c1744: T = c1491 * c1725;
-            let c1745: T = c1455 + c1744;
-            let c1746: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1726;
-            let c1747: T = c1745 + c1746;
-            let c1748: T = c60 * c1725;
-            let c1749: T = c1457 + c1748;
-            let c1750: T = c1492 * c1725;
-            let c1751: T = c1460 + c1750;
-            let c1752: T = c1746 + c1751;
-            let c1753: T = c140 * c1725;
-            let c1754: T = c1462 + c1753;
-            let c1755: T = c1495 * c1725;
-            let c1756: T = c1467 + c1755;
-            let c1757: T = <T as ::mpc_runtime::Scalar>::constant(0.5) * c1726;
-            let c1758: T = c1756 + c1757;
-            let c1759: T = c1730 + c1758;
-            let c1760: T = c1496 * c1725;
-            let c1761: T = c1470 + c1760;
-            let c1762: T = c1731 + c1761;
-            let c1763: T = c1491 * c1727;
-            let c1764: T = c1474 + c1763;
-            let c1765: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1728;
-            let c1766: T = c1764 + c1765;
-            let c1767: T = c60 * c1727;
-            let c1768: T = c1476 + c1767;
-            let c1769: T = c1492 * c1727;
-            let c1770: T = c1479 + c1769;
-            let c1771: T = c1765 + c1770;
-            let c1772: T = c140 * c1727;
-            let c1773: T = c1481 + c1772;
-            let c1774: T = c1495 * c1727;
-            let c1775: T = c1486 + c1774;
-            let c1776: T = <T as ::mpc_runtime::Scalar>::constant(0.5) * c1728;
-            let c1777: T = c1775 + c1776;
-            let c1778: T = c1732 + c1777;
-            let c1779: T = c1496 * c1727;
-            let c1780: T = c1489 + c1779;
-            let c1781: T = c1733 + c1780;
-            let c1782: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1729;
+            let c1495: T = self.jac[6][9] + (c1202 + T::constant(0.4) * c1437);
+            let c1496: T = c1203 + self.jac[6][10];
+            let c1536: T = self.obs[6][0] - reference.track[6][0];
+            let c1537: T = T::constant(10.0) * c1455;
+            let c1542: T = T::constant(10.0) * c1457;
+            let c1549: T = T::constant(10.0) * c1460;
+            let c1558: T = T::constant(10.0) * c1462;
+            let c1569: T = T::constant(10.0) * c1467;
+            let c1582: T = T::constant(10.0) * c1470;
+            let c1597: T = self.obs[6][1] - reference.track[6][1];
+            let c1598: T = T::constant(10.0) * c1474;
+            let c1603: T = T::constant(10.0) * c1476;
+            let c1610: T = T::constant(10.0) * c1479;
+            let c1619: T = T::constant(10.0) * c1481;
+            let c1630: T = T::constant(10.0) * c1486;
+            let c1643: T = T::constant(10.0) * c1489;
+            let c1658: T = self.obs[6][2] - reference.track[6][2];
+            let c1659: T = T::constant(2.0) * c1491;
+            let c1669: T = T::constant(2.0) * c1492;
+            let c1686: T = T::constant(2.0) * c1495;
+            let c1699: T = T::constant(2.0) * c1496;
+            let c1714: T = self.obs[6][3] - reference.track[6][3];
+            let c1715: T = T::constant(0.2) * c1714;
+            let c1725: T = self.jac[7][0];
+            let c1726: T = self.jac[7][1];
+            let c1727: T = self.jac[7][2];
+            let c1728: T = self.jac[7][3];
+            let c1729: T = self.jac[7][4];
+            let c1746: T = T::constant(0.1) * c1726;
+            let c1747: T = c1455 + c1491 * c1725 + c1746;
+            let c1749: T = c1457 + c60 * c1725;
+            let c1752: T = c1746 + (c1460 + c1492 * c1725);
+            let c1754: T = c1462 + c140 * c1725;
+            let c1759: T = self.jac[7][5]
+                + (c1467 + c1495 * c1725 + T::constant(0.5) * c1726);
+            let c1762: T = self.jac[7][6] + (c1470 + c1496 * c1725);
+            let c1765: T = T::constant(0.1) * c1728;
+            let c1766: T = c1474 + c1491 * c1727 + c1765;
+            let c1768: T = c1476 + c60 * c1727;
+            let c1771: T = c1765 + (c1479 + c1492 * c1727);
+            let c1773: T = c1481 + c140 * c1727;
+            let c1778: T = self.jac[7][7]
+                + (c1486 + c1495 * c1727 + T::constant(0.5) * c1728);
+            let c1781: T = self.jac[7][8] + (c1489 + c1496 * c1727);
+            let c1782: T = T::constant(0.1) * c1729;
             let c1783: T = c1491 + c1782;
             let c1784: T = c1492 + c1782;
-            let c1785: T = <T as ::mpc_runtime::Scalar>::constant(0.5) * c1729;
-            let c1786: T = c1495 + c1785;
-            let c1787: T = c1734 + c1786;
-            let c1788: T = c1496 + c1735;
-            let c1828: T = c1736 - c1740;
-            let c1829: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1747;
-            let c1830: T = c1828 * c1829;
-            let c1831: T = c1716 + c1830;
-            let c1832: T = c1747 * c1829;
-            let c1833: T = c1717 + c1832;
-            let c1834: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1749;
-            let c1835: T = c1828 * c1834;
-            let c1836: T = c1665 + c1835;
-            let c1837: T = c1747 * c1834;
-            let c1838: T = c1667 + c1837;
-            let c1839: T = c1749 * c1834;
-            let c1840: T = c1668 + c1839;
-            let c1841: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1752;
-            let c1842: T = c1828 * c1841;
-            let c1843: T = c1718 + c1842;
-            let c1844: T = c1747 * c1841;
-            let c1845: T = c1719 + c1844;
-            let c1846: T = c1749 * c1841;
-            let c1847: T = c1675 + c1846;
-            let c1848: T = c1752 * c1841;
-            let c1849: T = c1720 + c1848;
-            let c1850: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1754;
-            let c1851: T = c1828 * c1850;
-            let c1852: T = c1679 + c1851;
-            let c1853: T = c1747 * c1850;
-            let c1854: T = c1681 + c1853;
-            let c1855: T = c1749 * c1850;
-            let c1856: T = c1682 + c1855;
-            let c1857: T = c1752 * c1850;
-            let c1858: T = c1684 + c1857;
-            let c1859: T = c1754 * c1850;
-            let c1860: T = c1685 + c1859;
-            let c1861: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1759;
-            let c1862: T = c1828 * c1861;
-            let c1863: T = c1721 + c1862;
-            let c1864: T = c1747 * c1861;
-            let c1865: T = c1722 + c1864;
-            let c1866: T = c1749 * c1861;
-            let c1867: T = c1692 + c1866;
-            let c1868: T = c1752 * c1861;
-            let c1869: T = c1723 + c1868;
-            let c1870: T = c1754 * c1861;
-            let c1871: T = c1696 + c1870;
-            let c1872: T = c1759 * c1861;
-            let c1873: T = c1724 + c1872;
-            let c1874: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1762;
-            let c1875: T = c1828 * c1874;
-            let c1876: T = c1701 + c1875;
-            let c1877: T = c1747 * c1874;
-            let c1878: T = c1703 + c1877;
-            let c1879: T = c1749 * c1874;
-            let c1880: T = c1705 + c1879;
-            let c1881: T = c1752 * c1874;
-            let c1882: T = c1707 + c1881;
-            let c1883: T = c1754 * c1874;
-            let c1884: T = c1709 + c1883;
-            let c1885: T = c1759 * c1874;
-            let c1886: T = c1711 + c1885;
-            let c1887: T = c1762 * c1874;
-            let c1888: T = c1713 + c1887;
-            let c1889: T = c1737 - c1741;
-            let c1890: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1766;
-            let c1891: T = c1889 * c1890;
-            let c1892: T = c1831 + c1891;
-            let c1893: T = c1766 * c1890;
-            let c1894: T = c1833 + c1893;
-            let c1895: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1768;
-            let c1896: T = c1889 * c1895;
-            let c1897: T = c1836 + c1896;
-            let c1898: T = c1766 * c1895;
-            let c1899: T = c1838 + c1898;
-            let c1900: T = c1768 * c1895;
-            let c1901: T = c1840 + c1900;
-            let c1902: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1771;
-            let c1903: T = c1889 * c1902;
-            let c1904: T = c1843 + c1903;
-            let c1905: T = c1766 * c1902;
-            let c1906: T = c1845 + c1905;
-            let c1907: T = c1768 * c1902;
-            let c1908: T = c1847 + c1907;
-            let c1909: T = c1771 * c1902;
-            let c1910: T = c1849 + c1909;
-            let c1911: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1773;
-            let c1912: T = c1889 * c1911;
-            let c1913: T = c1852 + c1912;
-            let c1914: T = c1766 * c1911;
-            let c1915: T = c1854 + c1914;
-            let c1916: T = c1768 * c1911;
-            let c1917: T = c1856 + c1916;
-            let c1918: T = c1771 * c1911;
-            let c1919: T = c1858 + c1918;
-            let c1920: T = c1773 * c1911;
-            let c1921: T = c1860 + c1920;
-            let c1922: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1778;
-            let c1923: T = c1889 * c1922;
-            let c1924: T = c1863 + c1923;
-            let c1925: T = c1766 * c1922;
-            let c1926: T = c1865 + c1925;
-            let c1927: T = c1768 * c1922;
-            let c1928: T = c1867 + c1927;
-            let c1929: T = c1771 * c1922;
-            let c1930: T = c1869 + c1929;
-            let c1931: T = c1773 * c1922;
-            let c1932: T = c1871 + c1931;
-            let c1933: T = c1778 * c1922;
-            let c1934: T = c1873 + c1933;
-            let c1935: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1781;
-            let c1936: T = c1889 * c1935;
-            let c1937: T = c1876 + c1936;
-            let c1938: T = c1766 * c1935;
-            let c1939: T = c1878 + c1938;
-            let c1940: T = c1768 * c1935;
-            let c1941: T = c1880 + c1940;
-            let c1942: T = c1771 * c1935;
-            let c1943: T = c1882 + c1942;
-            let c1944: T = c1773 * c1935;
-            let c1945: T = c1884 + c1944;
-            let c1946: T = c1778 * c1935;
-            let c1947: T = c1886 + c1946;
-            let c1948: T = c1781 * c1935;
-            let c1949: T = c1888 + c1948;
-            let c1950: T = c1738 - c1742;
-            let c1951: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c1783;
-            let c1952: T = c1950 * c1951;
-            let c1953: T = c1892 + c1952;
-            let c1954: T = c1783 * c1951;
-            let c1955: T = c1894 + c1954;
-            let c1956: T = c117 * c1950;
-            let c1957: T = c1897 + c1956;
-            let c1958: T = c117 * c1783;
-            let c1959: T = c1899 + c1958;
-            let c1960: T = c122 + c1901;
-            let c1961: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c1784;
-            let c1962: T = c1950 * c1961;
-            let c1963: T = c1904 + c1962;
-            let c1964: T = c1783 * c1961;
-            let c1965: T = c1906 + c1964;
-            let c1966: T = c60 * c1961;
-            let c1967: T = c1908 + c1966;
-            let c1968: T = c1784 * c1961;
-            let c1969: T = c1910 + c1968;
-            let c1970: T = c272 * c1950;
-            let c1971: T = c1913 + c1970;
-            let c1972: T = c272 * c1783;
-            let c1973: T = c1915 + c1972;
-            let c1974: T = c277 + c1917;
-            let c1975: T = c272 * c1784;
-            let c1976: T = c1919 + c1975;
-            let c1977: T = c281 + c1921;
-            let c1978: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c1787;
-            let c1979: T = c1950 * c1978;
-            let c1980: T = c1924 + c1979;
-            let c1981: T = c1783 * c1978;
-            let c1982: T = c1926 + c1981;
-            let c1983: T = c60 * c1978;
-            let c1984: T = c1928 + c1983;
-            let c1985: T = c1784 * c1978;
-            let c1986: T = c1930 + c1985;
-            let c1987: T = c140 * c1978;
-            let c1988: T = c1932 + c1987;
-            let c1989: T = c1787 * c1978;
-            let c1990: T = c1934 + c1989;
-            let c1991: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c1788;
-            let c1992: T = c1950 * c1991;
-            let c1993: T = c1937 + c1992;
-            let c1994: T = c1783 * c1991;
-            let c1995: T = c1939 + c1994;
-            let c1996: T = c60 * c1991;
-            let c1997: T = c1941 + c1996;
-            let c1998: T = c1784 * c1991;
-            let c1999: T = c1943 + c1998;
-            let c2000: T = c140 * c1991;
-            let c2001: T = c1945 + c2000;
-            let c2002: T = c1787 * c1991;
-            let c2003: T = c1947 + c2002;
-            let c2004: T = c1788 * c1991;
-            let c2005: T = c1949 + c2004;
-            let c2006: T = c1739 - c1743;
-            let c2007: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c2006;
-            let c2008: T = c1953 + c2007;
-            let c2009: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c1955;
-            let c2010: T = c1963 + c2007;
-            let c2011: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c1965;
-            let c2012: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c1969;
-            let c2013: T = <T as ::mpc_runtime::Scalar>::constant(1.2) * c2006;
-            let c2014: T = c1980 + c2013;
-            let c2016: T = c1982 + <T as ::mpc_runtime::Scalar>::constant(0.12);
-            let c2017: T = c1986 + <T as ::mpc_runtime::Scalar>::constant(0.12);
-            let c2019: T = c1990 + <T as ::mpc_runtime::Scalar>::constant(0.72);
-            let c2020: T = self.jac[8usize][0usize];
-            let c2021: T = self.jac[8usize][1usize];
-            let c2022: T = self.jac[8usize][2usize];
-            let c2023: T = self.jac[8usize][3usize];
-            let c2024: T = self.jac[8usize][4usize];
-            let c2025: T = self.jac[8usize][5usize];
-            let c2026: T = self.jac[8usize][6usize];
-            let c2027: T = self.jac[8usize][7usize];
-            let c2028: T = self.jac[8usize][8usize];
-            let c2029: T = self.jac[8usize][9usize];
-            let c2030: T = self.jac[8usize][10usize];
-            let c2031: T = self.obs[8usize][0usize];
-            let c2032: T = self.obs[8usize][1usize];
-            let c2033: T = self.obs[8usize][2usize];
-            let c2034: T = self.obs[8usize][3usize];
-            let c2035: T = reference.track[8usize][0usize];
-            let c2036: T = reference.track[8usize][1usize];
-            let c2037: T = reference.track[8usize][2usize];
-            let c2038: T = reference.track[8usize][3usize];
-            let c2039: T = c1783 * c2020;
-            let c2040: T = c1747 + c2039;
-            let c2041: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2021;
-            let c2042: T = c2040 + c2041;
-            let c2043: T = c60 * c2020;
-            let c2044: T = c1749 + c2043;
-            let c2045: T = c1784 * c2020;
-            let c2046: T = c1752 + c2045;
-            let c2047: T = c2041 + c2046;
-            let c2048: T = c140 * c2020;
-            let c2049: T = c1754 + c2048;
-            let c2050: T = c1787 * c2020;
-            let c2051: T = c1759 + c2050;
-            let c2052: T = <T as ::mpc_runtime::Scalar>::constant(0.6) * c2021;
-            let c2053: T = c2051 + c2052;
-            let c2054: T = c2025 + c2053;
-            let c2055: T = c1788 * c2020;
-            let c2056: T = c1762 + c2055;
-            let c2057: T = c2026 + c2056;
-            let c2058: T = c1783 * c2022;
-            let c2059: T = c1766 + c2058;
-            let c2060: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2023;
-            let c2061: T = c2059 + c2060;
-            let c2062: T = c60 * c2022;
-            let c2063: T = c1768 + c2062;
-            let c2064: T = c1784 * c2022;
-            let c2065: T = c1771 + c2064;
-            let c2066: T = c2060 + c2065;
-            let c2067: T = c140 * c2022;
-            let c2068: T = c1773 + c2067;
-            let c2069: T = c1787 * c2022;
-            let c2070: T = c1778 + c2069;
-            let c2071: T = <T as ::mpc_runtime::Scalar>::constant(0.6) * c2023;
-            let c2072: T = c2070 + c2071;
-            let c2073: T = c2027 + c2072;
-            let c2074: T = c1788 * c2022;
-            let c2075: T = c1781 + c2074;
-            let c2076: T = c2028 + c2075;
-            let c2077: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2024;
+            let c1787: T = self.jac[7][9] + (c1495 + T::constant(0.5) * c1729);
+            let c1788: T = c1496 + self.jac[7][10];
+            let c1828: T = self.obs[7][0] - reference.track[7][0];
+            let c1829: T = T::constant(10.0) * c1747;
+            let c1834: T = T::constant(10.0) * c1749;
+            let c1841: T = T::constant(10.0) * c1752;
+            let c1850: T = T::constant(10.0) * c1754;
+            let c1861: T = T::constant(10.0) * c1759;
+            let c1874: T = T::constant(10.0) * c1762;
+            let c1889: T = self.obs[7][1] - reference.track[7][1];
+            let c1890: T = T::constant(10.0) * c1766;
+            let c1895: T = T::constant(10.0) * c1768;
+            let c1902: T = T::constant(10.0) * c1771;
+            let c1911: T = T::constant(10.0) * c1773;
+            let c1922: T = T::constant(10.0) * c1778;
+            let c1935: T = T::constant(10.0) * c1781;
+            let c1950: T = self.obs[7][2] - reference.track[7][2];
+            let c1951: T = T::constant(2.0) * c1783;
+            let c1961: T = T::constant(2.0) * c1784;
+            let c1978: T = T::constant(2.0) * c1787;
+            let c1991: T = T::constant(2.0) * c1788;
+            let c2006: T = self.obs[7][3] - reference.track[7][3];
+            let c2007: T = T::constant(0.2) * c2006;
+            let c2020: T = self.jac[8][0];
+            let c2021: T = self.jac[8][1];
+            let c2022: T = self.jac[8][2];
+            let c2023: T = self.jac[8][3];
+            let c2024: T = self.jac[8][4];
+            let c2041: T = T::constant(0.1) * c2021;
+            let c2042: T = c1747 + c1783 * c2020 + c2041;
+            let c2044: T = c1749 + c60 * c2020;
+            let c2047: T = c2041 + (c1752 + c1784 * c2020);
+            let c2049: T = c1754 + c140 * c2020;
+            let c2054: T = self.jac[8][5]
+                + (c1759 + c1787 * c2020 + T::constant(0.6) * c2021);
+            let c2057: T = self.jac[8][6] + (c1762 + c1788 * c2020);
+            let c2060: T = T::constant(0.1) * c2023;
+            let c2061: T = c1766 + c1783 * c2022 + c2060;
+            let c2063: T = c1768 + c60 * c2022;
+            let c2066: T = c2060 + (c1771 + c1784 * c2022);
+            let c2068: T = c1773 + c140 * c2022;
+            let c2073: T = self.jac[8][7]
+                + (c1778 + c1787 * c2022 + T::constant(0.6) * c2023);
+            let c2076: T = self.jac[8][8] + (c1781 + c1788 * c2022);
+            let c2077: T = T::constant(0.1) * c2024;
             let c2078: T = c1783 + c2077;
             let c2079: T = c1784 + c2077;
-            let c2080: T = <T as ::mpc_runtime::Scalar>::constant(0.6) * c2024;
-            let c2081: T = c1787 + c2080;
-            let c2082: T = c2029 + c2081;
-            let c2083: T = c1788 + c2030;
-            let c2123: T = c2031 - c2035;
-            let c2124: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2042;
-            let c2125: T = c2123 * c2124;
-            let c2126: T = c2008 + c2125;
-            let c2127: T = c2042 * c2124;
-            let c2128: T = c2009 + c2127;
-            let c2129: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2044;
-            let c2130: T = c2123 * c2129;
-            let c2131: T = c1957 + c2130;
-            let c2132: T = c2042 * c2129;
-            let c2133: T = c1959 + c2132;
-            let c2134: T = c2044 * c2129;
-            let c2135: T = c1960 + c2134;
-            let c2136: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2047;
-            let c2137: T = c2123 * c2136;
-            let c2138: T = c2010 + c2137;
-            let c2139: T = c2042 * c2136;
-            let c2140: T = c2011 + c2139;
-            let c2141: T = c2044 * c2136;
-            let c2142: T = c1967 + c2141;
-            let c2143: T = c2047 * c2136;
-            let c2144: T = c2012 + c2143;
-            let c2145: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2049;
-            let c2146: T = c2123 * c2145;
-            let c2147: T = c1971 + c2146;
-            let c2148: T = c2042 * c2145;
-            let c2149: T = c1973 + c2148;
-            let c2150: T = c2044 * c2145;
-            let c2151: T = c1974 + c2150;
-            let c2152: T = c2047 * c2145;
-            let c2153: T = c1976 + c2152;
-            let c2154: T = c2049 * c2145;
-            let c2155: T = c1977 + c2154;
-            let c2156: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2054;
-            let c2157: T = c2123 * c2156;
-            let c2158: T = c2014 + c2157;
-            let c2159: T = c2042 * c2156;
-            let c2160: T = c2016 + c2159;
-            let c2161: T = c2044 * c2156;
-            let c2162: T = c1984 + c2161;
-            let c2163: T = c2047 * c2156;
-            let c2164: T = c2017 + c2163;
-            let c2165: T = c2049 * c2156;
-            let c2166: T = c1988 + c2165;
-            let c2167: T = c2054 * c2156;
-            let c2168: T = c2019 + c2167;
-            let c2169: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2057;
-            let c2170: T = c2123 * c2169;
-            let c2171: T = c1993 + c2170;
-            let c2172: T = c2042 * c2169;
-            let c2173: T = c1995 + c2172;
-            let c2174: T = c2044 * c2169;
-            let c2175: T = c1997 + c2174;
-            let c2176: T = c2047 * c2169;
-            let c2177: T = c1999 + c2176;
-            let c2178: T = c2049 * c2169;
-            let c2179: T = c2001 + c2178;
-            let c2180: T = c2054 * c2169;
-            let c2181: T = c2003 + c2180;
-            let c2182: T = c2057 * c2169;
-            let c2183: T = c2005 + c2182;
-            let c2184: T = c2032 - c2036;
-            let c2185: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2061;
-            let c2186: T = c2184 * c2185;
-            let c2187: T = c2126 + c2186;
-            let c2188: T = c2061 * c2185;
-            let c2189: T = c2128 + c2188;
-            let c2190: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2063;
-            let c2191: T = c2184 * c2190;
-            let c2192: T = c2131 + c2191;
-            let c2193: T = c2061 * c2190;
-            let c2194: T = c2133 + c2193;
-            let c2195: T = c2063 * c2190;
-            let c2196: T = c2135 + c2195;
-            let c2197: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2066;
-            let c2198: T = c2184 * c2197;
-            let c2199: T = c2138 + c2198;
-            let c2200: T = c2061 * c2197;
-            let c2201: T = c2140 + c2200;
-            let c2202: T = c2063 * c2197;
-            let c2203: T = c2142 + c2202;
-            let c2204: T = c2066 * c2197;
-            let c2205: T = c2144 + c2204;
-            let c2206: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2068;
-            let c2207: T = c2184 * c2206;
-            let c2208: T = c2147 + c2207;
-            let c2209: T = c2061 * c2206;
-            let c2210: T = c2149 + c2209;
-            let c2211: T = c2063 * c2206;
-            let c2212: T = c2151 + c2211;
-            let c2213: T = c2066 * c2206;
-            let c2214: T = c2153 + c2213;
-            let c2215: T = c2068 * c2206;
-            let c2216: T = c2155 + c2215;
-            let c2217: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2073;
-            let c2218: T = c2184 * c2217;
-            let c2219: T = c2158 + c2218;
-            let c2220: T = c2061 * c2217;
-            let c2221: T = c2160 + c2220;
-            let c2222: T = c2063 * c2217;
-            let c2223: T = c2162 + c2222;
-            let c2224: T = c2066 * c2217;
-            let c2225: T = c2164 + c2224;
-            let c2226: T = c2068 * c2217;
-            let c2227: T = c2166 + c2226;
-            let c2228: T = c2073 * c2217;
-            let c2229: T = c2168 + c2228;
-            let c2230: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2076;
-            let c2231: T = c2184 * c2230;
-            let c2232: T = c2171 + c2231;
-            let c2233: T = c2061 * c2230;
-            let c2234: T = c2173 + c2233;
-            let c2235: T = c2063 * c2230;
-            let c2236: T = c2175 + c2235;
-            let c2237: T = c2066 * c2230;
-            let c2238: T = c2177 + c2237;
-            let c2239: T = c2068 * c2230;
-            let c2240: T = c2179 + c2239;
-            let c2241: T = c2073 * c2230;
-            let c2242: T = c2181 + c2241;
-            let c2243: T = c2076 * c2230;
-            let c2244: T = c2183 + c2243;
-            let c2245: T = c2033 - c2037;
-            let c2246: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c2078;
-            let c2247: T = c2245 * c2246;
-            let c2248: T = c2187 + c2247;
-            let c2249: T = c2078 * c2246;
-            let c2250: T = c2189 + c2249;
-            let c2251: T = c117 * c2245;
-            let c2252: T = c2192 + c2251;
-            let c2253: T = c117 * c2078;
-            let c2254: T = c2194 + c2253;
-            let c2255: T = c122 + c2196;
-            let c2256: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c2079;
-            let c2257: T = c2245 * c2256;
-            let c2258: T = c2199 + c2257;
-            let c2259: T = c2078 * c2256;
-            let c2260: T = c2201 + c2259;
-            let c2261: T = c60 * c2256;
-            let c2262: T = c2203 + c2261;
-            let c2263: T = c2079 * c2256;
-            let c2264: T = c2205 + c2263;
-            let c2265: T = c272 * c2245;
-            let c2266: T = c2208 + c2265;
-            let c2267: T = c272 * c2078;
-            let c2268: T = c2210 + c2267;
-            let c2269: T = c277 + c2212;
-            let c2270: T = c272 * c2079;
-            let c2271: T = c2214 + c2270;
-            let c2272: T = c281 + c2216;
-            let c2273: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c2082;
-            let c2274: T = c2245 * c2273;
-            let c2275: T = c2219 + c2274;
-            let c2276: T = c2078 * c2273;
-            let c2277: T = c2221 + c2276;
-            let c2278: T = c60 * c2273;
-            let c2279: T = c2223 + c2278;
-            let c2280: T = c2079 * c2273;
-            let c2281: T = c2225 + c2280;
-            let c2282: T = c140 * c2273;
-            let c2283: T = c2227 + c2282;
-            let c2284: T = c2082 * c2273;
-            let c2285: T = c2229 + c2284;
-            let c2286: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c2083;
-            let c2287: T = c2245 * c2286;
-            let c2288: T = c2232 + c2287;
-            let c2289: T = c2078 * c2286;
-            let c2290: T = c2234 + c2289;
-            let c2291: T = c60 * c2286;
-            let c2292: T = c2236 + c2291;
-            let c2293: T = c2079 * c2286;
-            let c2294: T = c2238 + c2293;
-            let c2295: T = c140 * c2286;
-            let c2296: T = c2240 + c2295;
-            let c2297: T = c2082 * c2286;
-            let c2298: T = c2242 + c2297;
-            let c2299: T = c2083 * c2286;
-            let c2300: T = c2244 + c2299;
-            let c2301: T = c2034 - c2038;
-            let c2302: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c2301;
-            let c2303: T = c2248 + c2302;
-            let c2304: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c2250;
-            let c2305: T = c2258 + c2302;
-            let c2306: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c2260;
-            let c2307: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c2264;
-            let c2308: T = <T as ::mpc_runtime::Scalar>::constant(1.4) * c2301;
-            let c2309: T = c2275 + c2308;
-            let c2311: T = c2277
-                + <T as ::mpc_runtime::Scalar>::constant(0.13999999999999999);
-            let c2312: T = c2281
-                + <T as ::mpc_runtime::Scalar>::constant(0.13999999999999999);
-            let c2314: T = c2285
-                + <T as ::mpc_runtime::Scalar>::constant(0.9799999999999999);
-            let c2315: T = self.jac[9usize][0usize];
-            let c2316: T = self.jac[9usize][1usize];
-            let c2317: T = self.jac[9usize][2usize];
-            let c2318: T = self.jac[9usize][3usize];
-            let c2319: T = self.jac[9usize][4usize];
-            let c2320: T = self.jac[9usize][5usize];
-            let c2321: T = self.jac[9usize][6usize];
-            let c2322: T = self.jac[9usize][7usize];
-            let c2323: T = self.jac[9usize][8usize];
-            let c2324: T = self.jac[9usize][9usize];
-            let c2325: T = self.jac[9usize][10usize];
-            let c2326: T = self.obs[9usize][0usize];
-            let c2327: T = self.obs[9usize][1usize];
-            let c2328: T = self.obs[9usize][2usize];
-            let c2329: T = self.obs[9usize][3usize];
-            let c2330: T = reference.track[9usize][0usize];
-            let c2331: T = reference.track[9usize][1usize];
-            let c2332: T = reference.track[9usize][2usize];
-            let c2333: T = reference.track[9usize][3usize];
-            let c2334: T = c2078 * c2315;
-            let c2335: T = c2042 + c2334;
-            let c2336: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2316;
-            let c2337: T = c2335 + c2336;
-            let c2338: T = c60 * c2315;
-            let c2339: T = c2044 + c2338;
-            let c2340: T = c2079 * c2315;
-            let c2341: T = c2047 + c2340;
-            let c2342: T = c2336 + c2341;
-            let c2343: T = c140 * c2315;
-            let c2344: T = c2049 + c2343;
-            let c2345: T = c2082 * c2315;
-            let c2346: T = c2054 + c2345;
-            let c2347: T = <T as ::mpc_runtime::Scalar>::constant(0.7) * c2316;
-            let c2348: T = c2346 + c2347;
-            let c2349: T = c2320 + c2348;
-            let c2350: T = c2083 * c2315;
-            let c2351: T = c2057 + c2350;
-            let c2352: T = c2321 + c2351;
-            let c2353: T = c2078 * c2317;
-            let c2354: T = c2061 + c2353;
-            let c2355: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2318;
-            let c2356: T = c2354 + c2355;
-            let c2357: T = c60 * c2317;
-            let c2358: T = c2063 + c2357;
-            let c2359: T = c2079 * c2317;
-            let c2360: T = c2066 + c2359;
-            let c2361: T = c2355 + c2360;
-            let c2362: T = c140 * c2317;
-            let c2363: T = c2068 + c2362;
-            let c2364: T = c2082 * c2317;
-            let c2365: T = c2073 + c2364;
-            let c2366: T = <T as ::mpc_runtime::Scalar>::constant(0.7) * c2318;
-            let c2367: T = c2365 + c2366;
-            let c2368: T = c2322 + c2367;
-            let c2369: T = c2083 * c2317;
-            let c2370: T = c2076 + c2369;
-            let c2371: T = c2323 + c2370;
-            let c2372: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2319;
+            let c2082: T = self.jac[8][9] + (c1787 + T::constant(0.6) * c2024);
+            let c2083: T = c1788 + self.jac[8][10];
+            let c2123: T = self.obs[8][0] - reference.track[8][0];
+            let c2124: T = T::constant(10.0) * c2042;
+            let c2129: T = T::constant(10.0) * c2044;
+            let c2136: T = T::constant(10.0) * c2047;
+            let c2145: T = T::constant(10.0) * c2049;
+            let c2156: T = T::constant(10.0) * c2054;
+            let c2169: T = T::constant(10.0) * c2057;
+            let c2184: T = self.obs[8][1] - reference.track[8][1];
+            let c2185: T = T::constant(10.0) * c2061;
+            let c2190: T = T::constant(10.0) * c2063;
+            let c2197: T = T::constant(10.0) * c2066;
+            let c2206: T = T::constant(10.0) * c2068;
+            let c2217: T = T::constant(10.0) * c2073;
+            let c2230: T = T::constant(10.0) * c2076;
+            let c2245: T = self.obs[8][2] - reference.track[8][2];
+            let c2246: T = T::constant(2.0) * c2078;
+            let c2256: T = T::constant(2.0) * c2079;
+            let c2273: T = T::constant(2.0) * c2082;
+            let c2286: T = T::constant(2.0) * c2083;
+            let c2301: T = self.obs[8][3] - reference.track[8][3];
+            let c2302: T = T::constant(0.2) * c2301;
+            let c2315: T = self.jac[9][0];
+            let c2316: T = self.jac[9][1];
+            let c2317: T = self.jac[9][2];
+            let c2318: T = self.jac[9][3];
+            let c2319: T = self.jac[9][4];
+            let c2336: T = T::constant(0.1) * c2316;
+            let c2337: T = c2042 + c2078 * c2315 + c2336;
+            let c2339: T = c2044 + c60 * c2315;
+            let c2342: T = c2336 + (c2047 + c2079 * c2315);
+            let c2344: T = c2049 + c140 * c2315;
+            let c2349: T = self.jac[9][5]
+                + (c2054 + c2082 * c2315 + T::constant(0.7) * c2316);
+            let c2352: T = self.jac[9][6] + (c2057 + c2083 * c2315);
+            let c2355: T = T::constant(0.1) * c2318;
+            let c2356: T = c2061 + c2078 * c2317 + c2355;
+            let c2358: T = c2063 + c60 * c2317;
+            let c2361: T = c2355 + (c2066 + c2079 * c2317);
+            let c2363: T = c2068 + c140 * c2317;
+            let c2368: T = self.jac[9][7]
+                + (c2073 + c2082 * c2317 + T::constant(0.7) * c2318);
+            let c2371: T = self.jac[9][8] + (c2076 + c2083 * c2317);
+            let c2372: T = T::constant(0.1) * c2319;
             let c2373: T = c2078 + c2372;
             let c2374: T = c2079 + c2372;
-            let c2375: T = <T as ::mpc_runtime::Scalar>::constant(0.7) * c2319;
-            let c2376: T = c2082 + c2375;
-            let c2377: T = c2324 + c2376;
-            let c2378: T = c2083 + c2325;
-            let c2418: T = c2326 - c2330;
-            let c2419: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2337;
-            let c2420: T = c2418 * c2419;
-            let c2421: T = c2303 + c2420;
-            let c2422: T = c2337 * c2419;
-            let c2423: T = c2304 + c2422;
-            let c2424: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2339;
-            let c2425: T = c2418 * c2424;
-            let c2426: T = c2252 + c2425;
-            let c2427: T = c2337 * c2424;
-            let c2428: T = c2254 + c2427;
-            let c2429: T = c2339 * c2424;
-            let c2430: T = c2255 + c2429;
-            let c2431: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2342;
-            let c2432: T = c2418 * c2431;
-            let c2433: T = c2305 + c2432;
-            let c2434: T = c2337 * c2431;
-            let c2435: T = c2306 + c2434;
-            let c2436: T = c2339 * c2431;
-            let c2437: T = c2262 + c2436;
-            let c2438: T = c2342 * c2431;
-            let c2439: T = c2307 + c2438;
-            let c2440: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2344;
-            let c2441: T = c2418 * c2440;
-            let c2442: T = c2266 + c2441;
-            let c2443: T = c2337 * c2440;
-            let c2444: T = c2268 + c2443;
-            let c2445: T = c2339 * c2440;
-            let c2446: T = c2269 + c2445;
-            let c2447: T = c2342 * c2440;
-            let c2448: T = c2271 + c2447;
-            let c2449: T = c2344 * c2440;
-            let c2450: T = c2272 + c2449;
-            let c2451: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2349;
-            let c2452: T = c2418 * c2451;
-            let c2453: T = c2309 + c2452;
-            let c2454: T = c2337 * c2451;
-            let c2455: T = c2311 + c2454;
-            let c2456: T = c2339 * c2451;
-            let c2457: T = c2279 + c2456;
-            let c2458: T = c2342 * c2451;
-            let c2459: T = c2312 + c2458;
-            let c2460: T = c2344 * c2451;
-            let c2461: T = c2283 + c2460;
-            let c2462: T = c2349 * c2451;
-            let c2463: T = c2314 + c2462;
-            let c2464: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2352;
-            let c2465: T = c2418 * c2464;
-            let c2466: T = c2288 + c2465;
-            let c2467: T = c2337 * c2464;
-            let c2468: T = c2290 + c2467;
-            let c2469: T = c2339 * c2464;
-            let c2470: T = c2292 + c2469;
-            let c2471: T = c2342 * c2464;
-            let c2472: T = c2294 + c2471;
-            let c2473: T = c2344 * c2464;
-            let c2474: T = c2296 + c2473;
-            let c2475: T = c2349 * c2464;
-            let c2476: T = c2298 + c2475;
-            let c2477: T = c2352 * c2464;
-            let c2478: T = c2300 + c2477;
-            let c2479: T = c2327 - c2331;
-            let c2480: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2356;
-            let c2481: T = c2479 * c2480;
-            let c2482: T = c2421 + c2481;
-            let c2483: T = c2356 * c2480;
-            let c2484: T = c2423 + c2483;
-            let c2485: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2358;
-            let c2486: T = c2479 * c2485;
-            let c2487: T = c2426 + c2486;
-            let c2488: T = c2356 * c2485;
-            let c2489: T = c2428 + c2488;
-            let c2490: T = c2358 * c2485;
-            let c2491: T = c2430 + c2490;
-            let c2492: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2361;
-            let c2493: T = c2479 * c2492;
-            let c2494: T = c2433 + c2493;
-            let c2495: T = c2356 * c2492;
-            let c2496: T = c2435 + c2495;
-            let c2497: T = c2358 * c2492;
-            let c2498: T = c2437 + c2497;
-            let c2499: T = c2361 * c2492;
-            let c2500: T = c2439 + c2499;
-            let c2501: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2363;
-            let c2502: T = c2479 * c2501;
-            let c2503: T = c2442 + c2502;
-            let c2504: T = c2356 * c2501;
-            let c2505: T = c2444 + c2504;
-            let c2506: T = c2358 * c2501;
-            let c2507: T = c2446 + c2506;
-            let c2508: T = c2361 * c2501;
-            let c2509: T = c2448 + c2508;
-            let c2510: T = c2363 * c2501;
-            let c2511: T = c2450 + c2510;
-            let c2512: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2368;
-            let c2513: T = c2479 * c2512;
-            let c2514: T = c2453 + c2513;
-            let c2515: T = c2356 * c2512;
-            let c2516: T = c2455 + c2515;
-            let c2517: T = c2358 * c2512;
-            let c2518: T = c2457 + c2517;
-            let c2519: T = c2361 * c2512;
-            let c2520: T = c2459 + c2519;
-            let c2521: T = c2363 * c2512;
-            let c2522: T = c2461 + c2521;
-            let c2523: T = c2368 * c2512;
-            let c2524: T = c2463 + c2523;
-            let c2525: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2371;
-            let c2526: T = c2479 * c2525;
-            let c2527: T = c2466 + c2526;
-            let c2528: T = c2356 * c2525;
-            let c2529: T = c2468 + c2528;
-            let c2530: T = c2358 * c2525;
-            let c2531: T = c2470 + c2530;
-            let c2532: T = c2361 * c2525;
-            let c2533: T = c2472 + c2532;
-            let c2534: T = c2363 * c2525;
-            let c2535: T = c2474 + c2534;
-            let c2536: T = c2368 * c2525;
-            let c2537: T = c2476 + c2536;
-            let c2538: T = c2371 * c2525;
-            let c2539: T = c2478 + c2538;
-            let c2540: T = c2328 - c2332;
-            let c2541: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c2373;
-            let c2542: T = c2540 * c2541;
-            let c2543: T = c2482 + c2542;
-            let c2544: T = c2373 * c2541;
-            let c2545: T = c2484 + c2544;
-            let c2546: T = c117 * c2540;
-            let c2547: T = c2487 + c2546;
-            let c2548: T = c117 * c2373;
-            let c2549: T = c2489 + c2548;
-            let c2550: T = c122 + c2491;
-            let c2551: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c2374;
-            let c2552: T = c2540 * c2551;
-            let c2553: T = c2494 + c2552;
-            let c2554: T = c2373 * c2551;
-            let c2555: T = c2496 + c2554;
-            let c2556: T = c60 * c2551;
-            let c2557: T = c2498 + c2556;
-            let c2558: T = c2374 * c2551;
-            let c2559: T = c2500 + c2558;
-            let c2560: T = c272 * c2540;
-            let c2561: T = c2503 + c2560;
-            let c2562: T = c272 * c2373;
-            let c2563: T = c2505 + c2562;
-            let c2564: T = c277 + c2507;
-            let c2565: T = c272 * c2374;
-            let c2566: T = c2509 + c2565;
-            let c2567: T = c281 + c2511;
-            let c2568: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c2377;
-            let c2569: T = c2540 * c2568;
-            let c2570: T = c2514 + c2569;
-            let c2571: T = c2373 * c2568;
-            let c2572: T = c2516 + c2571;
-            let c2573: T = c60 * c2568;
-            let c2574: T = c2518 + c2573;
-            let c2575: T = c2374 * c2568;
-            let c2576: T = c2520 + c2575;
-            let c2577: T = c140 * c2568;
-            let c2578: T = c2522 + c2577;
-            let c2579: T = c2377 * c2568;
-            let c2580: T = c2524 + c2579;
-            let c2581: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c2378;
-            let c2582: T = c2540 * c2581;
-            let c2583: T = c2527 + c2582;
-            let c2584: T = c2373 * c2581;
-            let c2585: T = c2529 + c2584;
-            let c2586: T = c60 * c2581;
-            let c2587: T = c2531 + c2586;
-            let c2588: T = c2374 * c2581;
-            let c2589: T = c2533 + c2588;
-            let c2590: T = c140 * c2581;
-            let c2591: T = c2535 + c2590;
-            let c2592: T = c2377 * c2581;
-            let c2593: T = c2537 + c2592;
-            let c2594: T = c2378 * c2581;
-            let c2595: T = c2539 + c2594;
-            let c2596: T = c2329 - c2333;
-            let c2597: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c2596;
-            let c2598: T = c2543 + c2597;
-            let c2599: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c2545;
-            let c2600: T = c2553 + c2597;
-            let c2601: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c2555;
-            let c2602: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c2559;
-            let c2604: T = c2596
-                * <T as ::mpc_runtime::Scalar>::constant(1.5999999999999999);
-            let c2605: T = c2570 + c2604;
-            let c2607: T = c2572 + <T as ::mpc_runtime::Scalar>::constant(0.16);
-            let c2608: T = c2576 + <T as ::mpc_runtime::Scalar>::constant(0.16);
-            let c2610: T = c2580
-                + <T as ::mpc_runtime::Scalar>::constant(1.2799999999999998);
-            let c2611: T = self.jac[10usize][0usize];
-            let c2612: T = self.jac[10usize][1usize];
-            let c2613: T = self.jac[10usize][2usize];
-            let c2614: T = self.jac[10usize][3usize];
-            let c2615: T = self.jac[10usize][4usize];
-            let c2616: T = self.jac[10usize][5usize];
-            let c2617: T = self.jac[10usize][6usize];
-            let c2618: T = self.jac[10usize][7usize];
-            let c2619: T = self.jac[10usize][8usize];
-            let c2620: T = self.jac[10usize][9usize];
-            let c2621: T = self.jac[10usize][10usize];
-            let c2622: T = self.obs[10usize][0usize];
-            let c2623: T = self.obs[10usize][1usize];
-            let c2624: T = self.obs[10usize][2usize];
-            let c2625: T = self.obs[10usize][3usize];
-            let c2626: T = reference.track[10usize][0usize];
-            let c2627: T = reference.track[10usize][1usize];
-            let c2628: T = reference.track[10usize][2usize];
-            let c2629: T = reference.track[10usize][3usize];
-            let c2630: T = c2373 * c2611;
-            let c2631: T = c2337 + c2630;
-            let c2632: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2612;
-            let c2633: T = c2631 + c2632;
-            let c2634: T = c60 * c2611;
-            let c2635: T = c2339 + c2634;
-            let c2636: T = c2374 * c2611;
-            let c2637: T = c2342 + c2636;
-            let c2638: T = c2632 + c2637;
-            let c2639: T = c140 * c2611;
-            let c2640: T = c2344 + c2639;
-            let c2641: T = c2377 * c2611;
-            let c2642: T = c2349 + c2641;
-            let c2643: T = <T as ::mpc_runtime::Scalar>::constant(0.7999999999999999)
-                * c2612;
-            let c2644: T = c2642 + c2643;
-            let c2645: T = c2616 + c2644;
-            let c2646: T = c2378 * c2611;
-            let c2647: T = c2352 + c2646;
-            let c2648: T = c2617 + c2647;
-            let c2649: T = c2373 * c2613;
-            let c2650: T = c2356 + c2649;
-            let c2651: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2614;
-            let c2652: T = c2650 + c2651;
-            let c2653: T = c60 * c2613;
-            let c2654: T = c2358 + c2653;
-            let c2655: T = c2374 * c2613;
-            let c2656: T = c2361 + c2655;
-            let c2657: T = c2651 + c2656;
-            let c2658: T = c140 * c2613;
-            let c2659: T = c2363 + c2658;
-            let c2660: T = c2377 * c2613;
-            let c2661: T = c2368 + c2660;
-            let c2662: T = <T as ::mpc_runtime::Scalar>::constant(0.7999999999999999)
-                * c2614;
-            let c2663: T = c2661 + c2662;
-            let c2664: T = c2618 + c2663;
-            let c2665: T = c2378 * c2613;
-            let c2666: T = c2371 + c2665;
-            let c2667: T = c2619 + c2666;
-            let c2668: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2615;
+            let c2377: T = self.jac[9][9] + (c2082 + T::constant(0.7) * c2319);
+            let c2378: T = c2083 + self.jac[9][10];
+            let c2418: T = self.obs[9][0] - reference.track[9][0];
+            let c2419: T = T::constant(10.0) * c2337;
+            let c2424: T = T::constant(10.0) * c2339;
+            let c2431: T = T::constant(10.0) * c2342;
+            let c2440: T = T::constant(10.0) * c2344;
+            let c2451: T = T::constant(10.0) * c2349;
+            let c2464: T = T::constant(10.0) * c2352;
+            let c2479: T = self.obs[9][1] - reference.track[9][1];
+            let c2480: T = T::constant(10.0) * c2356;
+            let c2485: T = T::constant(10.0) * c2358;
+            let c2492: T = T::constant(10.0) * c2361;
+            let c2501: T = T::constant(10.0) * c2363;
+            let c2512: T = T::constant(10.0) * c2368;
+            let c2525: T = T::constant(10.0) * c2371;
+            let c2540: T = self.obs[9][2] - reference.track[9][2];
+            let c2541: T = T::constant(2.0) * c2373;
+            let c2551: T = T::constant(2.0) * c2374;
+            let c2568: T = T::constant(2.0) * c2377;
+            let c2581: T = T::constant(2.0) * c2378;
+            let c2596: T = self.obs[9][3] - reference.track[9][3];
+            let c2597: T = T::constant(0.2) * c2596;
+            let c2611: T = self.jac[10][0];
+            let c2612: T = self.jac[10][1];
+            let c2613: T = self.jac[10][2];
+            let c2614: T = self.jac[10][3];
+            let c2615: T = self.jac[10][4];
+            let c2632: T = T::constant(0.1) * c2612;
+            let c2633: T = c2337 + c2373 * c2611 + c2632;
+            let c2635: T = c2339 + c60 * c2611;
+            let c2638: T = c2632 + (c2342 + c2374 * c2611);
+            let c2640: T = c2344 + c140 * c2611;
+            let c2645: T = self.jac[10][5]
+                + (c2349 + c2377 * c2611 + T::constant(0.7999999999999999) * c2612);
+            let c2648: T = self.jac[10][6] + (c2352 + c2378 * c2611);
+            let c2651: T = T::constant(0.1) * c2614;
+            let c2652: T = c2356 + c2373 * c2613 + c2651;
+            let c2654: T = c2358 + c60 * c2613;
+            let c2657: T = c2651 + (c2361 + c2374 * c2613);
+            let c2659: T = c2363 + c140 * c2613;
+            let c2664: T = self.jac[10][7]
+                + (c2368 + c2377 * c2613 + T::constant(0.7999999999999999) * c2614);
+            let c2667: T = self.jac[10][8] + (c2371 + c2378 * c2613);
+            let c2668: T = T::constant(0.1) * c2615;
             let c2669: T = c2373 + c2668;
             let c2670: T = c2374 + c2668;
-            let c2671: T = <T as ::mpc_runtime::Scalar>::constant(0.7999999999999999)
-                * c2615;
-            let c2672: T = c2377 + c2671;
-            let c2673: T = c2620 + c2672;
-            let c2674: T = c2378 + c2621;
-            let c2714: T = c2622 - c2626;
-            let c2715: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2633;
-            let c2716: T = c2714 * c2715;
-            let c2717: T = c2598 + c2716;
-            let c2718: T = c2633 * c2715;
-            let c2719: T = c2599 + c2718;
-            let c2720: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2635;
-            let c2721: T = c2714 * c2720;
-            let c2722: T = c2547 + c2721;
-            let c2723: T = c2633 * c2720;
-            let c2724: T = c2549 + c2723;
-            let c2725: T = c2635 * c2720;
-            let c2726: T = c2550 + c2725;
-            let c2727: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2638;
-            let c2728: T = c2714 * c2727;
-            let c2729: T = c2600 + c2728;
-            let c2730: T = c2633 * c2727;
-            let c2731: T = c2601 + c2730;
-            let c2732: T = c2635 * c2727;
-            let c2733: T = c2557 + c2732;
-            let c2734: T = c2638 * c2727;
-            let c2735: T = c2602 + c2734;
-            let c2736: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2640;
-            let c2737: T = c2714 * c2736;
-            let c2738: T = c2561 + c2737;
-            let c2739: T = c2633 * c2736;
-            let c2740: T = c2563 + c2739;
-            let c2741: T = c2635 * c2736;
-            let c2742: T = c2564 + c2741;
-            let c2743: T = c2638 * c2736;
-            let c2744: T = c2566 + c2743;
-            let c2745: T = c2640 * c2736;
-            let c2746: T = c2567 + c2745;
-            let c2747: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2645;
-            let c2748: T = c2714 * c2747;
-            let c2749: T = c2605 + c2748;
-            let c2750: T = c2633 * c2747;
-            let c2751: T = c2607 + c2750;
-            let c2752: T = c2635 * c2747;
-            let c2753: T = c2574 + c2752;
-            let c2754: T = c2638 * c2747;
-            let c2755: T = c2608 + c2754;
-            let c2756: T = c2640 * c2747;
-            let c2757: T = c2578 + c2756;
-            let c2758: T = c2645 * c2747;
-            let c2759: T = c2610 + c2758;
-            let c2760: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2648;
-            let c2761: T = c2714 * c2760;
-            let c2762: T = c2583 + c2761;
-            let c2763: T = c2633 * c2760;
-            let c2764: T = c2585 + c2763;
-            let c2765: T = c2635 * c2760;
-            let c2766: T = c2587 + c2765;
-            let c2767: T = c2638 * c2760;
-            let c2768: T = c2589 + c2767;
-            let c2769: T = c2640 * c2760;
-            let c2770: T = c2591 + c2769;
-            let c2771: T = c2645 * c2760;
-            let c2772: T = c2593 + c2771;
-            let c2773: T = c2648 * c2760;
-            let c2774: T = c2595 + c2773;
-            let c2775: T = c2623 - c2627;
-            let c2776: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2652;
-            let c2777: T = c2775 * c2776;
-            let c2778: T = c2717 + c2777;
-            let c2779: T = c2652 * c2776;
-            let c2780: T = c2719 + c2779;
-            let c2781: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2654;
-            let c2782: T = c2775 * c2781;
-            let c2783: T = c2722 + c2782;
-            let c2784: T = c2652 * c2781;
-            let c2785: T = c2724 + c2784;
-            let c2786: T = c2654 * c2781;
-            let c2787: T = c2726 + c2786;
-            let c2788: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2657;
-            let c2789: T = c2775 * c2788;
-            let c2790: T = c2729 + c2789;
-            let c2791: T = c2652 * c2788;
-            let c2792: T = c2731 + c2791;
-            let c2793: T = c2654 * c2788;
-            let c2794: T = c2733 + c2793;
-            let c2795: T = c2657 * c2788;
-            let c2796: T = c2735 + c2795;
-            let c2797: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2659;
-            let c2798: T = c2775 * c2797;
-            let c2799: T = c2738 + c2798;
-            let c2800: T = c2652 * c2797;
-            let c2801: T = c2740 + c2800;
-            let c2802: T = c2654 * c2797;
-            let c2803: T = c2742 + c2802;
-            let c2804: T = c2657 * c2797;
-            let c2805: T = c2744 + c2804;
-            let c2806: T = c2659 * c2797;
-            let c2807: T = c2746 + c2806;
-            let c2808: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2664;
-            let c2809: T = c2775 * c2808;
-            let c2810: T = c2749 + c2809;
-            let c2811: T = c2652 * c2808;
-            let c2812: T = c2751 + c2811;
-            let c2813: T = c2654 * c2808;
-            let c2814: T = c2753 + c2813;
-            let c2815: T = c2657 * c2808;
-            let c2816: T = c2755 + c2815;
-            let c2817: T = c2659 * c2808;
-            let c2818: T = c2757 + c2817;
-            let c2819: T = c2664 * c2808;
-            let c2820: T = c2759 + c2819;
-            let c2821: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2667;
-            let c2822: T = c2775 * c2821;
-            let c2823: T = c2762 + c2822;
-            let c2824: T = c2652 * c2821;
-            let c2825: T = c2764 + c2824;
-            let c2826: T = c2654 * c2821;
-            let c2827: T = c2766 + c2826;
-            let c2828: T = c2657 * c2821;
-            let c2829: T = c2768 + c2828;
-            let c2830: T = c2659 * c2821;
-            let c2831: T = c2770 + c2830;
-            let c2832: T = c2664 * c2821;
-            let c2833: T = c2772 + c2832;
-            let c2834: T = c2667 * c2821;
-            let c2835: T = c2774 + c2834;
-            let c2836: T = c2624 - c2628;
-            let c2837: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c2669;
-            let c2838: T = c2836 * c2837;
-            let c2839: T = c2778 + c2838;
-            let c2840: T = c2669 * c2837;
-            let c2841: T = c2780 + c2840;
-            let c2842: T = c117 * c2836;
-            let c2843: T = c2783 + c2842;
-            let c2844: T = c117 * c2669;
-            let c2845: T = c2785 + c2844;
-            let c2846: T = c122 + c2787;
-            let c2847: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c2670;
-            let c2848: T = c2836 * c2847;
-            let c2849: T = c2790 + c2848;
-            let c2850: T = c2669 * c2847;
-            let c2851: T = c2792 + c2850;
-            let c2852: T = c60 * c2847;
-            let c2853: T = c2794 + c2852;
-            let c2854: T = c2670 * c2847;
-            let c2855: T = c2796 + c2854;
-            let c2856: T = c272 * c2836;
-            let c2857: T = c2799 + c2856;
-            let c2858: T = c272 * c2669;
-            let c2859: T = c2801 + c2858;
-            let c2860: T = c277 + c2803;
-            let c2861: T = c272 * c2670;
-            let c2862: T = c2805 + c2861;
-            let c2863: T = c281 + c2807;
-            let c2864: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c2673;
-            let c2865: T = c2836 * c2864;
-            let c2866: T = c2810 + c2865;
-            let c2867: T = c2669 * c2864;
-            let c2868: T = c2812 + c2867;
-            let c2869: T = c60 * c2864;
-            let c2870: T = c2814 + c2869;
-            let c2871: T = c2670 * c2864;
-            let c2872: T = c2816 + c2871;
-            let c2873: T = c140 * c2864;
-            let c2874: T = c2818 + c2873;
-            let c2875: T = c2673 * c2864;
-            let c2876: T = c2820 + c2875;
-            let c2877: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c2674;
-            let c2878: T = c2836 * c2877;
-            let c2879: T = c2823 + c2878;
-            let c2880: T = c2669 * c2877;
-            let c2881: T = c2825 + c2880;
-            let c2882: T = c60 * c2877;
-            let c2883: T = c2827 + c2882;
-            let c2884: T = c2670 * c2877;
-            let c2885: T = c2829 + c2884;
-            let c2886: T = c140 * c2877;
-            let c2887: T = c2831 + c2886;
-            let c2888: T = c2673 * c2877;
-            let c2889: T = c2833 + c2888;
-            let c2890: T = c2674 * c2877;
-            let c2891: T = c2835 + c2890;
-            let c2892: T = c2625 - c2629;
-            let c2893: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c2892;
-            let c2894: T = c2839 + c2893;
-            let c2895: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c2841;
-            let c2896: T = c2849 + c2893;
-            let c2897: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c2851;
-            let c2898: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c2855;
-            let c2900: T = c2892
-                * <T as ::mpc_runtime::Scalar>::constant(1.7999999999999998);
-            let c2901: T = c2866 + c2900;
-            let c2903: T = c2868 + <T as ::mpc_runtime::Scalar>::constant(0.18);
-            let c2904: T = c2872 + <T as ::mpc_runtime::Scalar>::constant(0.18);
-            let c2906: T = c2876
-                + <T as ::mpc_runtime::Scalar>::constant(1.6199999999999997);
-            let c2907: T = self.jac[11usize][0usize];
-            let c2908: T = self.jac[11usize][1usize];
-            let c2909: T = self.jac[11usize][2usize];
-            let c2910: T = self.jac[11usize][3usize];
-            let c2911: T = self.jac[11usize][4usize];
-            let c2912: T = self.jac[11usize][5usize];
-            let c2913: T = self.jac[11usize][6usize];
-            let c2914: T = self.jac[11usize][7usize];
-            let c2915: T = self.jac[11usize][8usize];
-            let c2916: T = self.jac[11usize][9usize];
-            let c2917: T = self.jac[11usize][10usize];
-            let c2918: T = self.obs[11usize][0usize];
-            let c2919: T = self.obs[11usize][1usize];
-            let c2920: T = self.obs[11usize][2usize];
-            let c2921: T = self.obs[11usize][3usize];
-            let c2922: T = reference.track[11usize][0usize];
-            let c2923: T = reference.track[11usize][1usize];
-            let c2924: T = reference.track[11usize][2usize];
-            let c2925: T = reference.track[11usize][3usize];
-            let c2926: T = c2669 * c2907;
-            let c2927: T = c2633 + c2926;
-            let c2928: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2908;
-            let c2929: T = c2927 + c2928;
-            let c2930: T = c60 * c2907;
-            let c2931: T = c2635 + c2930;
-            let c2932: T = c2670 * c2907;
-            let c2933: T = c2638 + c2932;
-            let c2934: T = c2928 + c2933;
-            let c2935: T = c140 * c2907;
-            let c2936: T = c2640 + c2935;
-            let c2937: T = c2673 * c2907;
-            let c2938: T = c2645 + c2937;
-            let c2939: T = <T as ::mpc_runtime::Scalar>::constant(0.8999999999999999)
-                * c2908;
-            let c2940: T = c2938 + c2939;
-            let c2941: T = c2912 + c2940;
-            let c2942: T = c2674 * c2907;
-            let c2943: T = c2648 + c2942;
-            let c2944: T = c2913 + c2943;
-            let c2945: T = c2669 * c2909;
-            let c2946: T = c2652 + c2945;
-            let c2947: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2910;
-            let c2948: T = c2946 + c2947;
-            let c2949: T = c60 * c2909;
-            let c2950: T = c2654 + c2949;
-            let c2951: T = c2670 * c2909;
-            let c2952: T = c2657 + c2951;
-            let c2953: T = c2947 + c2952;
-            let c2954: T = c140 * c2909;
-            let c2955: T = c2659 + c2954;
-            let c2956: T = c2673 * c2909;
-            let c2957: T = c2664 + c2956;
-            let c2958: T = <T as ::mpc_runtime::Scalar>::constant(0.8999999999999999)
-                * c2910;
-            let c2959: T = c2957 + c2958;
-            let c2960: T = c2914 + c2959;
-            let c2961: T = c2674 * c2909;
-            let c2962: T = c2667 + c2961;
-            let c2963: T = c2915 + c2962;
-            let c2964: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2911;
+            let c2673: T = self.jac[10][9]
+                + (c2377 + T::constant(0.7999999999999999) * c2615);
+            let c2674: T = c2378 + self.jac[10][10];
+            let c2714: T = self.obs[10][0] - reference.track[10][0];
+            let c2715: T = T::constant(10.0) * c2633;
+            let c2720: T = T::constant(10.0) * c2635;
+            let c2727: T = T::constant(10.0) * c2638;
+            let c2736: T = T::constant(10.0) * c2640;
+            let c2747: T = T::constant(10.0) * c2645;
+            let c2760: T = T::constant(10.0) * c2648;
+            let c2775: T = self.obs[10][1] - reference.track[10][1];
+            let c2776: T = T::constant(10.0) * c2652;
+            let c2781: T = T::constant(10.0) * c2654;
+            let c2788: T = T::constant(10.0) * c2657;
+            let c2797: T = T::constant(10.0) * c2659;
+            let c2808: T = T::constant(10.0) * c2664;
+            let c2821: T = T::constant(10.0) * c2667;
+            let c2836: T = self.obs[10][2] - reference.track[10][2];
+            let c2837: T = T::constant(2.0) * c2669;
+            let c2847: T = T::constant(2.0) * c2670;
+            let c2864: T = T::constant(2.0) * c2673;
+            let c2877: T = T::constant(2.0) * c2674;
+            let c2892: T = self.obs[10][3] - reference.track[10][3];
+            let c2893: T = T::constant(0.2) * c2892;
+            let c2907: T = self.jac[11][0];
+            let c2908: T = self.jac[11][1];
+            let c2909: T = self.jac[11][2];
+            let c2910: T = self.jac[11][3];
+            let c2911: T = self.jac[11][4];
+            let c2928: T = T::constant(0.1) * c2908;
+            let c2929: T = c2633 + c2669 * c2907 + c2928;
+            let c2931: T = c2635 + c60 * c2907;
+            let c2934: T = c2928 + (c2638 + c2670 * c2907);
+            let c2936: T = c2640 + c140 * c2907;
+            let c2941: T = self.jac[11][5]
+                + (c2645 + c2673 * c2907 + T::constant(0.8999999999999999) * c2908);
+            let c2944: T = self.jac[11][6] + (c2648 + c2674 * c2907);
+            let c2947: T = T::constant(0.1) * c2910;
+            let c2948: T = c2652 + c2669 * c2909 + c2947;
+            let c2950: T = c2654 + c60 * c2909;
+            let c2953: T = c2947 + (c2657 + c2670 * c2909);
+            let c2955: T = c2659 + c140 * c2909;
+            let c2960: T = self.jac[11][7]
+                + (c2664 + c2673 * c2909 + T::constant(0.8999999999999999) * c2910);
+            let c2963: T = self.jac[11][8] + (c2667 + c2674 * c2909);
+            let c2964: T = T::constant(0.1) * c2911;
             let c2965: T = c2669 + c2964;
             let c2966: T = c2670 + c2964;
-            let c2967: T = <T as ::mpc_runtime::Scalar>::constant(0.8999999999999999)
-                * c2911;
-            let c2968: T = c2673 + c2967;
-            let c2969: T = c2916 + c2968;
-            let c2970: T = c2674 + c2917;
-            let c3010: T = c2918 - c2922;
-            let c3011: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2929;
-            let c3012: T = c3010 * c3011;
-            let c3013: T = c2894 + c3012;
-            let c3014: T = c2929 * c3011;
-            let c3015: T = c2895 + c3014;
-            let c3016: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2931;
-            let c3017: T = c3010 * c3016;
-            let c3018: T = c2843 + c3017;
-            let c3019: T = c2929 * c3016;
-            let c3020: T = c2845 + c3019;
-            let c3021: T = c2931 * c3016;
-            let c3022: T = c2846 + c3021;
-            let c3023: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2934;
-            let c3024: T = c3010 * c3023;
-            let c3025: T = c2896 + c3024;
-            let c3026: T = c2929 * c3023;
-            let c3027: T = c2897 + c3026;
-            let c3028: T = c2931 * c3023;
-            let c3029: T = c2853 + c3028;
-            let c3030: T = c2934 * c3023;
-            let c3031: T = c2898 + c3030;
-            let c3032: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2936;
-            let c3033: T = c3010 * c3032;
-            let c3034: T = c2857 + c3033;
-            let c3035: T = c2929 * c3032;
-            let c3036: T = c2859 + c3035;
-            let c3037: T = c2931 * c3032;
-            let c3038: T = c2860 + c3037;
-            let c3039: T = c2934 * c3032;
-            let c3040: T = c2862 + c3039;
-            let c3041: T = c2936 * c3032;
-            let c3042: T = c2863 + c3041;
-            let c3043: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2941;
-            let c3044: T = c3010 * c3043;
-            let c3045: T = c2901 + c3044;
-            let c3046: T = c2929 * c3043;
-            let c3047: T = c2903 + c3046;
-            let c3048: T = c2931 * c3043;
-            let c3049: T = c2870 + c3048;
-            let c3050: T = c2934 * c3043;
-            let c3051: T = c2904 + c3050;
-            let c3052: T = c2936 * c3043;
-            let c3053: T = c2874 + c3052;
-            let c3054: T = c2941 * c3043;
-            let c3055: T = c2906 + c3054;
-            let c3056: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2944;
-            let c3057: T = c3010 * c3056;
-            let c3058: T = c2879 + c3057;
-            let c3059: T = c2929 * c3056;
-            let c3060: T = c2881 + c3059;
-            let c3061: T = c2931 * c3056;
-            let c3062: T = c2883 + c3061;
-            let c3063: T = c2934 * c3056;
-            let c3064: T = c2885 + c3063;
-            let c3065: T = c2936 * c3056;
-            let c3066: T = c2887 + c3065;
-            let c3067: T = c2941 * c3056;
-            let c3068: T = c2889 + c3067;
-            let c3069: T = c2944 * c3056;
-            let c3070: T = c2891 + c3069;
-            let c3071: T = c2919 - c2923;
-            let c3072: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2948;
-            let c3073: T = c3071 * c3072;
-            let c3074: T = c3013 + c3073;
-            let c3075: T = c2948 * c3072;
-            let c3076: T = c3015 + c3075;
-            let c3077: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2950;
-            let c3078: T = c3071 * c3077;
-            let c3079: T = c3018 + c3078;
-            let c3080: T = c2948 * c3077;
-            let c3081: T = c3020 + c3080;
-            let c3082: T = c2950 * c3077;
-            let c3083: T = c3022 + c3082;
-            let c3084: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2953;
-            let c3085: T = c3071 * c3084;
-            let c3086: T = c3025 + c3085;
-            let c3087: T = c2948 * c3084;
-            let c3088: T = c3027 + c3087;
-            let c3089: T = c2950 * c3084;
-            let c3090: T = c3029 + c3089;
-            let c3091: T = c2953 * c3084;
-            let c3092: T = c3031 + c3091;
-            let c3093: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2955;
-            let c3094: T = c3071 * c3093;
-            let c3095: T = c3034 + c3094;
-            let c3096: T = c2948 * c3093;
-            let c3097: T = c3036 + c3096;
-            let c3098: T = c2950 * c3093;
-            let c3099: T = c3038 + c3098;
-            let c3100: T = c2953 * c3093;
-            let c3101: T = c3040 + c3100;
-            let c3102: T = c2955 * c3093;
-            let c3103: T = c3042 + c3102;
-            let c3104: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2960;
-            let c3105: T = c3071 * c3104;
-            let c3106: T = c3045 + c3105;
-            let c3107: T = c2948 * c3104;
-            let c3108: T = c3047 + c3107;
-            let c3109: T = c2950 * c3104;
-            let c3110: T = c3049 + c3109;
-            let c3111: T = c2953 * c3104;
-            let c3112: T = c3051 + c3111;
-            let c3113: T = c2955 * c3104;
-            let c3114: T = c3053 + c3113;
-            let c3115: T = c2960 * c3104;
-            let c3116: T = c3055 + c3115;
-            let c3117: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2963;
-            let c3118: T = c3071 * c3117;
-            let c3119: T = c3058 + c3118;
-            let c3120: T = c2948 * c3117;
-            let c3121: T = c3060 + c3120;
-            let c3122: T = c2950 * c3117;
-            let c3123: T = c3062 + c3122;
-            let c3124: T = c2953 * c3117;
-            let c3125: T = c3064 + c3124;
-            let c3126: T = c2955 * c3117;
-            let c3127: T = c3066 + c3126;
-            let c3128: T = c2960 * c3117;
-            let c3129: T = c3068 + c3128;
-            let c3130: T = c2963 * c3117;
-            let c3131: T = c3070 + c3130;
-            let c3132: T = c2920 - c2924;
-            let c3133: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c2965;
-            let c3134: T = c3132 * c3133;
-            let c3135: T = c3074 + c3134;
-            let c3136: T = c2965 * c3133;
-            let c3137: T = c3076 + c3136;
-            let c3138: T = c117 * c3132;
-            let c3139: T = c3079 + c3138;
-            let c3140: T = c117 * c2965;
-            let c3141: T = c3081 + c3140;
-            let c3142: T = c122 + c3083;
-            let c3143: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c2966;
-            let c3144: T = c3132 * c3143;
-            let c3145: T = c3086 + c3144;
-            let c3146: T = c2965 * c3143;
-            let c3147: T = c3088 + c3146;
-            let c3148: T = c60 * c3143;
-            let c3149: T = c3090 + c3148;
-            let c3150: T = c2966 * c3143;
-            let c3151: T = c3092 + c3150;
-            let c3152: T = c272 * c3132;
-            let c3153: T = c3095 + c3152;
-            let c3154: T = c272 * c2965;
-            let c3155: T = c3097 + c3154;
-            let c3156: T = c277 + c3099;
-            let c3157: T = c272 * c2966;
-            let c3158: T = c3101 + c3157;
-            let c3159: T = c281 + c3103;
-            let c3160: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c2969;
-            let c3161: T = c3132 * c3160;
-            let c3162: T = c3106 + c3161;
-            let c3163: T = c2965 * c3160;
-            let c3164: T = c3108 + c3163;
-            let c3165: T = c60 * c3160;
-            let c3166: T = c3110 + c3165;
-            let c3167: T = c2966 * c3160;
-            let c3168: T = c3112 + c3167;
-            let c3169: T = c140 * c3160;
-            let c3170: T = c3114 + c3169;
-            let c3171: T = c2969 * c3160;
-            let c3172: T = c3116 + c3171;
-            let c3173: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c2970;
-            let c3174: T = c3132 * c3173;
-            let c3175: T = c3119 + c3174;
-            let c3176: T = c2965 * c3173;
-            let c3177: T = c3121 + c3176;
-            let c3178: T = c60 * c3173;
-            let c3179: T = c3123 + c3178;
-            let c3180: T = c2966 * c3173;
-            let c3181: T = c3125 + c3180;
-            let c3182: T = c140 * c3173;
-            let c3183: T = c3127 + c3182;
-            let c3184: T = c2969 * c3173;
-            let c3185: T = c3129 + c3184;
-            let c3186: T = c2970 * c3173;
-            let c3187: T = c3131 + c3186;
-            let c3188: T = c2921 - c2925;
-            let c3189: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c3188;
-            let c3190: T = c3135 + c3189;
-            let c3191: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c3137;
-            let c3192: T = c3145 + c3189;
-            let c3193: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c3147;
-            let c3194: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c3151;
-            let c3196: T = c3188
-                * <T as ::mpc_runtime::Scalar>::constant(1.9999999999999998);
-            let c3197: T = c3162 + c3196;
-            let c3199: T = c3164
-                + <T as ::mpc_runtime::Scalar>::constant(0.19999999999999998);
-            let c3200: T = c3168
-                + <T as ::mpc_runtime::Scalar>::constant(0.19999999999999998);
-            let c3202: T = c3172
-                + <T as ::mpc_runtime::Scalar>::constant(1.9999999999999996);
-            let c3203: T = self.jac[12usize][0usize];
-            let c3204: T = self.jac[12usize][1usize];
-            let c3205: T = self.jac[12usize][2usize];
-            let c3206: T = self.jac[12usize][3usize];
-            let c3207: T = self.jac[12usize][4usize];
-            let c3208: T = self.jac[12usize][5usize];
-            let c3209: T = self.jac[12usize][6usize];
-            let c3210: T = self.jac[12usize][7usize];
-            let c3211: T = self.jac[12usize][8usize];
-            let c3212: T = self.jac[12usize][9usize];
-            let c3213: T = self.jac[12usize][10usize];
-            let c3214: T = self.obs[12usize][0usize];
-            let c3215: T = self.obs[12usize][1usize];
-            let c3216: T = self.obs[12usize][2usize];
-            let c3217: T = self.obs[12usize][3usize];
-            let c3218: T = reference.track[12usize][0usize];
-            let c3219: T = reference.track[12usize][1usize];
-            let c3220: T = reference.track[12usize][2usize];
-            let c3221: T = reference.track[12usize][3usize];
-            let c3222: T = c2965 * c3203;
-            let c3223: T = c2929 + c3222;
-            let c3224: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c3204;
-            let c3225: T = c3223 + c3224;
-            let c3226: T = c60 * c3203;
-            let c3227: T = c2931 + c3226;
-            let c3228: T = c2966 * c3203;
-            let c3229: T = c2934 + c3228;
-            let c3230: T = c3224 + c3229;
-            let c3231: T = c140 * c3203;
-            let c3232: T = c2936 + c3231;
-            let c3233: T = c2969 * c3203;
-            let c3234: T = c2941 + c3233;
-            let c3235: T = <T as ::mpc_runtime::Scalar>::constant(0.9999999999999999)
-                * c3204;
-            let c3236: T = c3234 + c3235;
-            let c3237: T = c3208 + c3236;
-            let c3238: T = c2970 * c3203;
-            let c3239: T = c2944 + c3238;
-            let c3240: T = c3209 + c3239;
-            let c3241: T = c2965 * c3205;
-            let c3242: T = c2948 + c3241;
-            let c3243: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c3206;
-            let c3244: T = c3242 + c3243;
-            let c3245: T = c60 * c3205;
-            let c3246: T = c2950 + c3245;
-            let c3247: T = c2966 * c3205;
-            let c3248: T = c2953 + c3247;
-            let c3249: T = c3243 + c3248;
-            let c3250: T = c140 * c3205;
-            let c3251: T = c2955 + c3250;
-            let c3252: T = c2969 * c3205;
-            let c3253: T = c2960 + c3252;
-            let c3254: T = <T as ::mpc_runtime::Scalar>::constant(0.9999999999999999)
-                * c3206;
-            let c3255: T = c3253 + c3254;
-            let c3256: T = c3210 + c3255;
-            let c3257: T = c2970 * c3205;
-            let c3258: T = c2963 + c3257;
-            let c3259: T = c3211 + c3258;
-            let c3260: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c3207;
+            let c2969: T = self.jac[11][9]
+                + (c2673 + T::constant(0.8999999999999999) * c2911);
+            let c2970: T = c2674 + self.jac[11][10];
+            let c3010: T = self.obs[11][0] - reference.track[11][0];
+            let c3011: T = T::constant(10.0) * c2929;
+            let c3016: T = T::constant(10.0) * c2931;
+            let c3023: T = T::constant(10.0) * c2934;
+            let c3032: T = T::constant(10.0) * c2936;
+            let c3043: T = T::constant(10.0) * c2941;
+            let c3056: T = T::constant(10.0) * c2944;
+            let c3071: T = self.obs[11][1] - reference.track[11][1];
+            let c3072: T = T::constant(10.0) * c2948;
+            let c3077: T = T::constant(10.0) * c2950;
+            let c3084: T = T::constant(10.0) * c2953;
+            let c3093: T = T::constant(10.0) * c2955;
+            let c3104: T = T::constant(10.0) * c2960;
+            let c3117: T = T::constant(10.0) * c2963;
+            let c3132: T = self.obs[11][2] - reference.track[11][2];
+            let c3133: T = T::constant(2.0) * c2965;
+            let c3143: T = T::constant(2.0) * c2966;
+            let c3160: T = T::constant(2.0) * c2969;
+            let c3173: T = T::constant(2.0) * c2970;
+            let c3188: T = self.obs[11][3] - reference.track[11][3];
+            let c3189: T = T::constant(0.2) * c3188;
+            let c3203: T = self.jac[12][0];
+            let c3204: T = self.jac[12][1];
+            let c3205: T = self.jac[12][2];
+            let c3206: T = self.jac[12][3];
+            let c3207: T = self.jac[12][4];
+            let c3224: T = T::constant(0.1) * c3204;
+            let c3225: T = c2929 + c2965 * c3203 + c3224;
+            let c3227: T = c2931 + c60 * c3203;
+            let c3230: T = c3224 + (c2934 + c2966 * c3203);
+            let c3232: T = c2936 + c140 * c3203;
+            let c3237: T = self.jac[12][5]
+                + (c2941 + c2969 * c3203 + T::constant(0.9999999999999999) * c3204);
+            let c3240: T = self.jac[12][6] + (c2944 + c2970 * c3203);
+            let c3243: T = T::constant(0.1) * c3206;
+            let c3244: T = c2948 + c2965 * c3205 + c3243;
+            let c3246: T = c2950 + c60 * c3205;
+            let c3249: T = c3243 + (c2953 + c2966 * c3205);
+            let c3251: T = c2955 + c140 * c3205;
+            let c3256: T = self.jac[12][7]
+                + (c2960 + c2969 * c3205 + T::constant(0.9999999999999999) * c3206);
+            let c3259: T = self.jac[12][8] + (c2963 + c2970 * c3205);
+            let c3260: T = T::constant(0.1) * c3207;
             let c3261: T = c2965 + c3260;
             let c3262: T = c2966 + c3260;
-            let c3263: T = <T as ::mpc_runtime::Scalar>::constant(0.9999999999999999)
-                * c3207;
-            let c3264: T = c2969 + c3263;
-            let c3265: T = c3212 + c3264;
-            let c3266: T = c2970 + c3213;
-            let c3306: T = c3214 - c3218;
-            let c3307: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3225;
-            let c3308: T = c3306 * c3307;
-            let c3309: T = c3190 + c3308;
-            let c3310: T = c3225 * c3307;
-            let c3311: T = c3191 + c3310;
-            let c3312: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3227;
-            let c3313: T = c3306 * c3312;
-            let c3314: T = c3139 + c3313;
-            let c3315: T = c3225 * c3312;
-            let c3316: T = c3141 + c3315;
-            let c3317: T = c3227 * c3312;
-            let c3318: T = c3142 + c3317;
-            let c3319: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3230;
-            let c3320: T = c3306 * c3319;
-            let c3321: T = c3192 + c3320;
-            let c3322: T = c3225 * c3319;
-            let c3323: T = c3193 + c3322;
-            let c3324: T = c3227 * c3319;
-            let c3325: T = c3149 + c3324;
-            let c3326: T = c3230 * c3319;
-            let c3327: T = c3194 + c3326;
-            let c3328: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3232;
-            let c3329: T = c3306 * c3328;
-            let c3330: T = c3153 + c3329;
-            let c3331: T = c3225 * c3328;
-            let c3332: T = c3155 + c3331;
-            let c3333: T = c3227 * c3328;
-            let c3334: T = c3156 + c3333;
-            let c3335: T = c3230 * c3328;
-            let c3336: T = c3158 + c3335;
-            let c3337: T = c3232 * c3328;
-            let c3338: T = c3159 + c3337;
-            let c3339: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3237;
-            let c3340: T = c3306 * c3339;
-            let c3341: T = c3197 + c3340;
-            let c3342: T = c3225 * c3339;
-            let c3343: T = c3199 + c3342;
-            let c3344: T = c3227 * c3339;
-            let c3345: T = c3166 + c3344;
-            let c3346: T = c3230 * c3339;
-            let c3347: T = c3200 + c3346;
-            let c3348: T = c3232 * c3339;
-            let c3349: T = c3170 + c3348;
-            let c3350: T = c3237 * c3339;
-            let c3351: T = c3202 + c3350;
-            let c3352: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3240;
-            let c3353: T = c3306 * c3352;
-            let c3354: T = c3175 + c3353;
-            let c3355: T = c3225 * c3352;
-            let c3356: T = c3177 + c3355;
-            let c3357: T = c3227 * c3352;
-            let c3358: T = c3179 + c3357;
-            let c3359: T = c3230 * c3352;
-            let c3360: T = c3181 + c3359;
-            let c3361: T = c3232 * c3352;
-            let c3362: T = c3183 + c3361;
-            let c3363: T = c3237 * c3352;
-            let c3364: T = c3185 + c3363;
-            let c3365: T = c3240 * c3352;
-            let c3366: T = c3187 + c3365;
-            let c3367: T = c3215 - c3219;
-            let c3368: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3244;
-            let c3369: T = c3367 * c3368;
-            let c3370: T = c3309 + c3369;
-            let c3371: T = c3244 * c3368;
-            let c3372: T = c3311 + c3371;
-            let c3373: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3246;
-            let c3374: T = c3367 * c3373;
-            let c3375: T = c3314 + c3374;
-            let c3376: T = c3244 * c3373;
-            let c3377: T = c3316 + c3376;
-            let c3378: T = c3246 * c3373;
-            let c3379: T = c3318 + c3378;
-            let c3380: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3249;
-            let c3381: T = c3367 * c3380;
-            let c3382: T = c3321 + c3381;
-            let c3383: T = c3244 * c3380;
-            let c3384: T = c3323 + c3383;
-            let c3385: T = c3246 * c3380;
-            let c3386: T = c3325 + c3385;
-            let c3387: T = c3249 * c3380;
-            let c3388: T = c3327 + c3387;
-            let c3389: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3251;
-            let c3390: T = c3367 * c3389;
-            let c3391: T = c3330 + c3390;
-            let c3392: T = c3244 * c3389;
-            let c3393: T = c3332 + c3392;
-            let c3394: T = c3246 * c3389;
-            let c3395: T = c3334 + c3394;
-            let c3396: T = c3249 * c3389;
-            let c3397: T = c3336 + c3396;
-            let c3398: T = c3251 * c3389;
-            let c3399: T = c3338 + c3398;
-            let c3400: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3256;
-            let c3401: T = c3367 * c3400;
-            let c3402: T = c3341 + c3401;
-            let c3403: T = c3244 * c3400;
-            let c3404: T = c3343 + c3403;
-            let c3405: T = c3246 * c3400;
-            let c3406: T = c3345 + c3405;
-            let c3407: T = c3249 * c3400;
-            let c3408: T = c3347 + c3407;
-            let c3409: T = c3251 * c3400;
-            let c3410: T = c3349 + c3409;
-            let c3411: T = c3256 * c3400;
-            let c3412: T = c3351 + c3411;
-            let c3413: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3259;
-            let c3414: T = c3367 * c3413;
-            let c3415: T = c3354 + c3414;
-            let c3416: T = c3244 * c3413;
-            let c3417: T = c3356 + c3416;
-            let c3418: T = c3246 * c3413;
-            let c3419: T = c3358 + c3418;
-            let c3420: T = c3249 * c3413;
-            let c3421: T = c3360 + c3420;
-            let c3422: T = c3251 * c3413;
-            let c3423: T = c3362 + c3422;
-            let c3424: T = c3256 * c3413;
-            let c3425: T = c3364 + c3424;
-            let c3426: T = c3259 * c3413;
-            let c3427: T = c3366 + c3426;
-            let c3428: T = c3216 - c3220;
-            let c3429: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c3261;
-            let c3430: T = c3428 * c3429;
-            let c3431: T = c3370 + c3430;
-            let c3432: T = c3261 * c3429;
-            let c3433: T = c3372 + c3432;
-            let c3434: T = c117 * c3428;
-            let c3435: T = c3375 + c3434;
-            let c3436: T = c117 * c3261;
-            let c3437: T = c3377 + c3436;
-            let c3438: T = c122 + c3379;
-            let c3439: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c3262;
-            let c3440: T = c3428 * c3439;
-            let c3441: T = c3382 + c3440;
-            let c3442: T = c3261 * c3439;
-            let c3443: T = c3384 + c3442;
-            let c3444: T = c60 * c3439;
-            let c3445: T = c3386 + c3444;
-            let c3446: T = c3262 * c3439;
-            let c3447: T = c3388 + c3446;
-            let c3448: T = c272 * c3428;
-            let c3449: T = c3391 + c3448;
-            let c3450: T = c272 * c3261;
-            let c3451: T = c3393 + c3450;
-            let c3452: T = c277 + c3395;
-            let c3453: T = c272 * c3262;
-            let c3454: T = c3397 + c3453;
-            let c3455: T = c281 + c3399;
-            let c3456: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c3265;
-            let c3457: T = c3428 * c3456;
-            let c3458: T = c3402 + c3457;
-            let c3459: T = c3261 * c3456;
-            let c3460: T = c3404 + c3459;
-            let c3461: T = c60 * c3456;
-            let c3462: T = c3406 + c3461;
-            let c3463: T = c3262 * c3456;
-            let c3464: T = c3408 + c3463;
-            let c3465: T = c140 * c3456;
-            let c3466: T = c3410 + c3465;
-            let c3467: T = c3265 * c3456;
-            let c3468: T = c3412 + c3467;
-            let c3469: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c3266;
-            let c3470: T = c3428 * c3469;
-            let c3471: T = c3415 + c3470;
-            let c3472: T = c3261 * c3469;
-            let c3473: T = c3417 + c3472;
-            let c3474: T = c60 * c3469;
-            let c3475: T = c3419 + c3474;
-            let c3476: T = c3262 * c3469;
-            let c3477: T = c3421 + c3476;
-            let c3478: T = c140 * c3469;
-            let c3479: T = c3423 + c3478;
-            let c3480: T = c3265 * c3469;
-            let c3481: T = c3425 + c3480;
-            let c3482: T = c3266 * c3469;
-            let c3483: T = c3427 + c3482;
-            let c3484: T = c3217 - c3221;
-            let c3485: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c3484;
-            let c3486: T = c3431 + c3485;
-            let c3487: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c3433;
-            let c3488: T = c3441 + c3485;
-            let c3489: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c3443;
-            let c3490: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c3447;
-            let c3492: T = c3484
-                * <T as ::mpc_runtime::Scalar>::constant(2.1999999999999997);
-            let c3493: T = c3458 + c3492;
-            let c3495: T = c3460
-                + <T as ::mpc_runtime::Scalar>::constant(0.21999999999999997);
-            let c3496: T = c3464
-                + <T as ::mpc_runtime::Scalar>::constant(0.21999999999999997);
-            let c3498: T = c3468
-                + <T as ::mpc_runtime::Scalar>::constant(2.4199999999999995);
-            let c3499: T = self.jac[13usize][0usize];
-            let c3500: T = self.jac[13usize][1usize];
-            let c3501: T = self.jac[13usize][2usize];
-            let c3502: T = self.jac[13usize][3usize];
-            let c3503: T = self.jac[13usize][4usize];
-            let c3504: T = self.jac[13usize][5usize];
-            let c3505: T = self.jac[13usize][6usize];
-            let c3506: T = self.jac[13usize][7usize];
-            let c3507: T = self.jac[13usize][8usize];
-            let c3508: T = self.jac[13usize][9usize];
-            let c3509: T = self.jac[13usize][10usize];
-            let c3510: T = self.obs[13usize][0usize];
-            let c3511: T = self.obs[13usize][1usize];
-            let c3512: T = self.obs[13usize][2usize];
-            let c3513: T = self.obs[13usize][3usize];
-            let c3514: T = reference.track[13usize][0usize];
-            let c3515: T = reference.track[13usize][1usize];
-            let c3516: T = reference.track[13usize][2usize];
-            let c3517: T = reference.track[13usize][3usize];
-            let c3518: T = c3261 * c3499;
-            let c3519: T = c3225 + c3518;
-            let c3520: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c3500;
-            let c3521: T = c3519 + c3520;
-            let c3522: T = c60 * c3499;
-            let c3523: T = c3227 + c3522;
-            let c3524: T = c3262 * c3499;
-            let c3525: T = c3230 + c3524;
-            let c3526: T = c3520 + c3525;
-            let c3527: T = c140 * c3499;
-            let c3528: T = c3232 + c3527;
-            let c3529: T = c3265 * c3499;
-            let c3530: T = c3237 + c3529;
-            let c3531: T = <T as ::mpc_runtime::Scalar>::constant(1.0999999999999999)
-                * c3500;
-            let c3532: T = c3530 + c3531;
-            let c3533: T = c3504 + c3532;
-            let c3534: T = c3266 * c3499;
-            let c3535: T = c3240 + c3534;
-            let c3536: T = c3505 + c3535;
-            let c3537: T = c3261 * c3501;
-            let c3538: T = c3244 + c3537;
-            let c3539: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c3502;
-            let c3540: T = c3538 + c3539;
-            let c3541: T = c60 * c3501;
-            let c3542: T = c3246 + c3541;
-            let c3543: T = c3262 * c3501;
-            let c3544: T = c3249 + c3543;
-            let c3545: T = c3539 + c3544;
-            let c3546: T = c140 * c3501;
-            let c3547: T = c3251 + c3546;
-            let c3548: T = c3265 * c3501;
-            let c3549: T = c3256 + c3548;
-            let c3550: T = <T as ::mpc_runtime::Scalar>::constant(1.0999999999999999)
-                * c3502;
-            let c3551: T = c3549 + c3550;
-            let c3552: T = c3506 + c3551;
-            let c3553: T = c3266 * c3501;
-            let c3554: T = c3259 + c3553;
-            let c3555: T = c3507 + c3554;
-            let c3556: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c3503;
+            let c3265: T = self.jac[12][9]
+                + (c2969 + T::constant(0.9999999999999999) * c3207);
+            let c3266: T = c2970 + self.jac[12][10];
+            let c3306: T = self.obs[12][0] - reference.track[12][0];
+            let c3307: T = T::constant(10.0) * c3225;
+            let c3312: T = T::constant(10.0) * c3227;
+            let c3319: T = T::constant(10.0) * c3230;
+            let c3328: T = T::constant(10.0) * c3232;
+            let c3339: T = T::constant(10.0) * c3237;
+            let c3352: T = T::constant(10.0) * c3240;
+            let c3367: T = self.obs[12][1] - reference.track[12][1];
+            let c3368: T = T::constant(10.0) * c3244;
+            let c3373: T = T::constant(10.0) * c3246;
+            let c3380: T = T::constant(10.0) * c3249;
+            let c3389: T = T::constant(10.0) * c3251;
+            let c3400: T = T::constant(10.0) * c3256;
+            let c3413: T = T::constant(10.0) * c3259;
+            let c3428: T = self.obs[12][2] - reference.track[12][2];
+            let c3429: T = T::constant(2.0) * c3261;
+            let c3439: T = T::constant(2.0) * c3262;
+            let c3456: T = T::constant(2.0) * c3265;
+            let c3469: T = T::constant(2.0) * c3266;
+            let c3484: T = self.obs[12][3] - reference.track[12][3];
+            let c3485: T = T::constant(0.2) * c3484;
+            let c3499: T = self.jac[13][0];
+            let c3500: T = self.jac[13][1];
+            let c3501: T = self.jac[13][2];
+            let c3502: T = self.jac[13][3];
+            let c3503: T = self.jac[13][4];
+            let c3520: T = T::constant(0.1) * c3500;
+            let c3521: T = c3225 + c3261 * c3499 + c3520;
+            let c3523: T = c3227 + c60 * c3499;
+            let c3526: T = c3520 + (c3230 + c3262 * c3499);
+            let c3528: T = c3232 + c140 * c3499;
+            let c3533: T = self.jac[13][5]
+                + (c3237 + c3265 * c3499 + T::constant(1.0999999999999999) * c3500);
+            let c3536: T = self.jac[13][6] + (c3240 + c3266 * c3499);
+            let c3539: T = T::constant(0.1) * c3502;
+            let c3540: T = c3244 + c3261 * c3501 + c3539;
+            let c3542: T = c3246 + c60 * c3501;
+            let c3545: T = c3539 + (c3249 + c3262 * c3501);
+            let c3547: T = c3251 + c140 * c3501;
+            let c3552: T = self.jac[13][7]
+                + (c3256 + c3265 * c3501 + T::constant(1.0999999999999999) * c3502);
+            let c3555: T = self.jac[13][8] + (c3259 + c3266 * c3501);
+            let c3556: T = T::constant(0.1) * c3503;
             let c3557: T = c3261 + c3556;
             let c3558: T = c3262 + c3556;
-            let c3559: T = <T as ::mpc_runtime::Scalar>::constant(1.0999999999999999)
-                * c3503;
-            let c3560: T = c3265 + c3559;
-            let c3561: T = c3508 + c3560;
-            let c3562: T = c3266 + c3509;
-            let c3601: T = c3510 - c3514;
-            let c3602: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3521;
-            let c3603: T = c3601 * c3602;
-            let c3604: T = c3486 + c3603;
-            let c3605: T = c3521 * c3602;
-            let c3606: T = c3487 + c3605;
-            let c3607: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3523;
-            let c3608: T = c3601 * c3607;
-            let c3609: T = c3435 + c3608;
-            let c3610: T = c3521 * c3607;
-            let c3611: T = c3437 + c3610;
-            let c3612: T = c3523 * c3607;
-            let c3613: T = c3438 + c3612;
-            let c3614: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3526;
-            let c3615: T = c3601 * c3614;
-            let c3616: T = c3488 + c3615;
-            let c3617: T = c3521 * c3614;
-            let c3618: T = c3489 + c3617;
-            let c3619: T = c3523 * c3614;
-            let c3620: T = c3445 + c3619;
-            let c3621: T = c3526 * c3614;
-            let c3622: T = c3490 + c3621;
-            let c3623: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3528;
-            let c3624: T = c3601 * c3623;
-            let c3625: T = c3449 + c3624;
-            let c3626: T = c3521 * c3623;
-            let c3627: T = c3451 + c3626;
-            let c3628: T = c3523 * c3623;
-            let c3629: T = c3452 + c3628;
-            let c3630: T = c3526 * c3623;
-            let c3631: T = c3454 + c3630;
-            let c3632: T = c3528 * c3623;
-            let c3633: T = c3455 + c3632;
-            let c3634: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3533;
-            let c3635: T = c3601 * c3634;
-            let c3636: T = c3493 + c3635;
-            let c3637: T = c3521 * c3634;
-            let c3638: T = c3495 + c3637;
-            let c3639: T = c3523 * c3634;
-            let c3640: T = c3462 + c3639;
-            let c3641: T = c3526 * c3634;
-            let c3642: T = c3496 + c3641;
-            let c3643: T = c3528 * c3634;
-            let c3644: T = c3466 + c3643;
-            let c3645: T = c3533 * c3634;
-            let c3646: T = c3498 + c3645;
-            let c3647: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3536;
-            let c3648: T = c3601 * c3647;
-            let c3649: T = c3471 + c3648;
-            let c3650: T = c3521 * c3647;
-            let c3651: T = c3473 + c3650;
-            let c3652: T = c3523 * c3647;
-            let c3653: T = c3475 + c3652;
-            let c3654: T = c3526 * c3647;
-            let c3655: T = c3477 + c3654;
-            let c3656: T = c3528 * c3647;
-            let c3657: T = c3479 + c3656;
-            let c3658: T = c3533 * c3647;
-            let c3659: T = c3481 + c3658;
-            let c3660: T = c3536 * c3647;
-            let c3661: T = c3483 + c3660;
-            let c3662: T = c3511 - c3515;
-            let c3663: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3540;
-            let c3664: T = c3662 * c3663;
-            let c3665: T = c3604 + c3664;
-            let c3666: T = c3540 * c3663;
-            let c3667: T = c3606 + c3666;
-            let c3668: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3542;
-            let c3669: T = c3662 * c3668;
-            let c3670: T = c3609 + c3669;
-            let c3671: T = c3540 * c3668;
-            let c3672: T = c3611 + c3671;
-            let c3673: T = c3542 * c3668;
-            let c3674: T = c3613 + c3673;
-            let c3675: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3545;
-            let c3676: T = c3662 * c3675;
-            let c3677: T = c3616 + c3676;
-            let c3678: T = c3540 * c3675;
-            let c3679: T = c3618 + c3678;
-            let c3680: T = c3542 * c3675;
-            let c3681: T = c3620 + c3680;
-            let c3682: T = c3545 * c3675;
-            let c3683: T = c3622 + c3682;
-            let c3684: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3547;
-            let c3685: T = c3662 * c3684;
-            let c3686: T = c3625 + c3685;
-            let c3687: T = c3540 * c3684;
-            let c3688: T = c3627 + c3687;
-            let c3689: T = c3542 * c3684;
-            let c3690: T = c3629 + c3689;
-            let c3691: T = c3545 * c3684;
-            let c3692: T = c3631 + c3691;
-            let c3693: T = c3547 * c3684;
-            let c3694: T = c3633 + c3693;
-            let c3695: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3552;
-            let c3696: T = c3662 * c3695;
-            let c3697: T = c3636 + c3696;
-            let c3698: T = c3540 * c3695;
-            let c3699: T = c3638 + c3698;
-            let c3700: T = c3542 * c3695;
-            let c3701: T = c3640 + c3700;
-            let c3702: T = c3545 * c3695;
-            let c3703: T = c3642 + c3702;
-            let c3704: T = c3547 * c3695;
-            let c3705: T = c3644 + c3704;
-            let c3706: T = c3552 * c3695;
-            let c3707: T = c3646 + c3706;
-            let c3708: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3555;
-            let c3709: T = c3662 * c3708;
-            let c3710: T = c3649 + c3709;
-            let c3711: T = c3540 * c3708;
-            let c3712: T = c3651 + c3711;
-            let c3713: T = c3542 * c3708;
-            let c3714: T = c3653 + c3713;
-            let c3715: T = c3545 * c3708;
-            let c3716: T = c3655 + c3715;
-            let c3717: T = c3547 * c3708;
-            let c3718: T = c3657 + c3717;
-            let c3719: T = c3552 * c3708;
-            let c3720: T = c3659 + c3719;
-            let c3721: T = c3555 * c3708;
-            let c3722: T = c3661 + c3721;
-            let c3723: T = c3512 - c3516;
-            let c3724: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c3557;
-            let c3725: T = c3723 * c3724;
-            let c3726: T = c3665 + c3725;
-            let c3727: T = c3557 * c3724;
-            let c3728: T = c3667 + c3727;
-            let c3729: T = c117 * c3723;
-            let c3730: T = c3670 + c3729;
-            let c3731: T = c117 * c3557;
-            let c3732: T = c3672 + c3731;
-            let c3733: T = c122 + c3674;
-            let c3734: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c3558;
-            let c3735: T = c3723 * c3734;
-            let c3736: T = c3677 + c3735;
-            let c3737: T = c3557 * c3734;
-            let c3738: T = c3679 + c3737;
-            let c3739: T = c60 * c3734;
-            let c3740: T = c3681 + c3739;
-            let c3741: T = c3558 * c3734;
-            let c3742: T = c3683 + c3741;
-            let c3743: T = c272 * c3723;
-            let c3744: T = c3686 + c3743;
-            let c3745: T = c272 * c3557;
-            let c3746: T = c3688 + c3745;
-            let c3747: T = c277 + c3690;
-            let c3748: T = c272 * c3558;
-            let c3749: T = c3692 + c3748;
-            let c3750: T = c281 + c3694;
-            let c3751: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c3561;
-            let c3752: T = c3723 * c3751;
-            let c3753: T = c3697 + c3752;
-            let c3754: T = c3557 * c3751;
-            let c3755: T = c3699 + c3754;
-            let c3756: T = c60 * c3751;
-            let c3757: T = c3701 + c3756;
-            let c3758: T = c3558 * c3751;
-            let c3759: T = c3703 + c3758;
-            let c3760: T = c140 * c3751;
-            let c3761: T = c3705 + c3760;
-            let c3762: T = c3561 * c3751;
-            let c3763: T = c3707 + c3762;
-            let c3764: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c3562;
-            let c3765: T = c3723 * c3764;
-            let c3766: T = c3710 + c3765;
-            let c3767: T = c3557 * c3764;
-            let c3768: T = c3712 + c3767;
-            let c3769: T = c60 * c3764;
-            let c3770: T = c3714 + c3769;
-            let c3771: T = c3558 * c3764;
-            let c3772: T = c3716 + c3771;
-            let c3773: T = c140 * c3764;
-            let c3774: T = c3718 + c3773;
-            let c3775: T = c3561 * c3764;
-            let c3776: T = c3720 + c3775;
-            let c3777: T = c3562 * c3764;
-            let c3778: T = c3722 + c3777;
-            let c3779: T = c3513 - c3517;
-            let c3780: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c3779;
-            let c3781: T = c3726 + c3780;
-            let c3782: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c3728;
-            let c3783: T = c3736 + c3780;
-            let c3784: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c3738;
-            let c3785: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c3742;
-            let c3787: T = c3779 * <T as ::mpc_runtime::Scalar>::constant(2.4);
-            let c3788: T = c3753 + c3787;
-            let c3790: T = c3755 + <T as ::mpc_runtime::Scalar>::constant(0.24);
-            let c3791: T = c3759 + <T as ::mpc_runtime::Scalar>::constant(0.24);
-            let c3793: T = c3763 + <T as ::mpc_runtime::Scalar>::constant(2.88);
-            let c3794: T = self.jac[14usize][0usize];
-            let c3795: T = self.jac[14usize][1usize];
-            let c3796: T = self.jac[14usize][2usize];
-            let c3797: T = self.jac[14usize][3usize];
-            let c3798: T = self.jac[14usize][4usize];
-            let c3799: T = self.jac[14usize][5usize];
-            let c3800: T = self.jac[14usize][6usize];
-            let c3801: T = self.jac[14usize][7usize];
-            let c3802: T = self.jac[14usize][8usize];
-            let c3803: T = self.jac[14usize][9usize];
-            let c3804: T = self.jac[14usize][10usize];
-            let c3805: T = self.obs[14usize][0usize];
-            let c3806: T = self.obs[14usize][1usize];
-            let c3807: T = self.obs[14usize][2usize];
-            let c3808: T = self.obs[14usize][3usize];
-            let c3809: T = reference.track[14usize][0usize];
-            let c3810: T = reference.track[14usize][1usize];
-            let c3811: T = reference.track[14usize][2usize];
-            let c3812: T = reference.track[14usize][3usize];
-            let c3813: T = c3557 * c3794;
-            let c3814: T = c3521 + c3813;
-            let c3815: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c3795;
-            let c3816: T = c3814 + c3815;
-            let c3817: T = c60 * c3794;
-            let c3818: T = c3523 + c3817;
-            let c3819: T = c3558 * c3794;
-            let c3820: T = c3526 + c3819;
-            let c3821: T = c3815 + c3820;
-            let c3822: T = c140 * c3794;
-            let c3823: T = c3528 + c3822;
-            let c3824: T = c3561 * c3794;
-            let c3825: T = c3533 + c3824;
-            let c3826: T = <T as ::mpc_runtime::Scalar>::constant(1.2) * c3795;
-            let c3827: T = c3825 + c3826;
-            let c3828: T = c3799 + c3827;
-            let c3829: T = c3562 * c3794;
-            let c3830: T = c3536 + c3829;
-            let c3831: T = c3800 + c3830;
-            let c3832: T = c3557 * c3796;
-            let c3833: T = c3540 + c3832;
-            let c3834: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c3797;
-            let c3835: T = c3833 + c3834;
-            let c3836: T = c60 * c3796;
-            let c3837: T = c3542 + c3836;
-            let c3838: T = c3558 * c3796;
-            let c3839: T = c3545 + c3838;
-            let c3840: T = c3834 + c3839;
-            let c3841: T = c140 * c3796;
-            let c3842: T = c3547 + c3841;
-            let c3843: T = c3561 * c3796;
-            let c3844: T = c3552 + c3843;
-            let c3845: T = <T as ::mpc_runtime::Scalar>::constant(1.2) * c3797;
-            let c3846: T = c3844 + c3845;
-            let c3847: T = c3801 + c3846;
-            let c3848: T = c3562 * c3796;
-            let c3849: T = c3555 + c3848;
-            let c3850: T = c3802 + c3849;
-            let c3851: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c3798;
+            let c3561: T = self.jac[13][9]
+                + (c3265 + T::constant(1.0999999999999999) * c3503);
+            let c3562: T = c3266 + self.jac[13][10];
+            let c3601: T = self.obs[13][0] - reference.track[13][0];
+            let c3602: T = T::constant(10.0) * c3521;
+            let c3607: T = T::constant(10.0) * c3523;
+            let c3614: T = T::constant(10.0) * c3526;
+            let c3623: T = T::constant(10.0) * c3528;
+            let c3634: T = T::constant(10.0) * c3533;
+            let c3647: T = T::constant(10.0) * c3536;
+            let c3662: T = self.obs[13][1] - reference.track[13][1];
+            let c3663: T = T::constant(10.0) * c3540;
+            let c3668: T = T::constant(10.0) * c3542;
+            let c3675: T = T::constant(10.0) * c3545;
+            let c3684: T = T::constant(10.0) * c3547;
+            let c3695: T = T::constant(10.0) * c3552;
+            let c3708: T = T::constant(10.0) * c3555;
+            let c3723: T = self.obs[13][2] - reference.track[13][2];
+            let c3724: T = T::constant(2.0) * c3557;
+            let c3734: T = T::constant(2.0) * c3558;
+            let c3751: T = T::constant(2.0) * c3561;
+            let c3764: T = T::constant(2.0) * c3562;
+            let c3779: T = self.obs[13][3] - reference.track[13][3];
+            let c3780: T = T::constant(0.2) * c3779;
+            let c3794: T = self.jac[14][0];
+            let c3795: T = self.jac[14][1];
+            let c3796: T = self.jac[14][2];
+            let c3797: T = self.jac[14][3];
+            let c3798: T = self.jac[14][4];
+            let c3815: T = T::constant(0.1) * c3795;
+            let c3816: T = c3521 + c3557 * c3794 + c3815;
+            let c3818: T = c3523 + c60 * c3794;
+            let c3821: T = c3815 + (c3526 + c3558 * c3794);
+            let c3823: T = c3528 + c140 * c3794;
+            let c3828: T = self.jac[14][5]
+                + (c3533 + c3561 * c3794 + T::constant(1.2) * c3795);
+            let c3831: T = self.jac[14][6] + (c3536 + c3562 * c3794);
+            let c3834: T = T::constant(0.1) * c3797;
+            let c3835: T = c3540 + c3557 * c3796 + c3834;
+            let c3837: T = c3542 + c60 * c3796;
+            let c3840: T = c3834 + (c3545 + c3558 * c3796);
+            let c3842: T = c3547 + c140 * c3796;
+            let c3847: T = self.jac[14][7]
+                + (c3552 + c3561 * c3796 + T::constant(1.2) * c3797);
+            let c3850: T = self.jac[14][8] + (c3555 + c3562 * c3796);
+            let c3851: T = T::constant(0.1) * c3798;
             let c3852: T = c3557 + c3851;
             let c3853: T = c3558 + c3851;
-            let c3854: T = <T as ::mpc_runtime::Scalar>::constant(1.2) * c3798;
-            let c3855: T = c3561 + c3854;
-            let c3856: T = c3803 + c3855;
-            let c3857: T = c3562 + c3804;
-            let c3897: T = c3805 - c3809;
-            let c3898: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3816;
-            let c3899: T = c3897 * c3898;
-            let c3900: T = c3781 + c3899;
-            let c3901: T = c3816 * c3898;
-            let c3902: T = c3782 + c3901;
-            let c3903: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3818;
-            let c3904: T = c3897 * c3903;
-            let c3905: T = c3730 + c3904;
-            let c3906: T = c3816 * c3903;
-            let c3907: T = c3732 + c3906;
-            let c3908: T = c3818 * c3903;
-            let c3909: T = c3733 + c3908;
-            let c3910: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3821;
-            let c3911: T = c3897 * c3910;
-            let c3912: T = c3783 + c3911;
-            let c3913: T = c3816 * c3910;
-            let c3914: T = c3784 + c3913;
-            let c3915: T = c3818 * c3910;
-            let c3916: T = c3740 + c3915;
-            let c3917: T = c3821 * c3910;
-            let c3918: T = c3785 + c3917;
-            let c3919: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3823;
-            let c3920: T = c3897 * c3919;
-            let c3921: T = c3744 + c3920;
-            let c3922: T = c3816 * c3919;
-            let c3923: T = c3746 + c3922;
-            let c3924: T = c3818 * c3919;
-            let c3925: T = c3747 + c3924;
-            let c3926: T = c3821 * c3919;
-            let c3927: T = c3749 + c3926;
-            let c3928: T = c3823 * c3919;
-            let c3929: T = c3750 + c3928;
-            let c3930: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3828;
-            let c3931: T = c3897 * c3930;
-            let c3932: T = c3788 + c3931;
-            let c3933: T = c3816 * c3930;
-            let c3934: T = c3790 + c3933;
-            let c3935: T = c3818 * c3930;
-            let c3936: T = c3757 + c3935;
-            let c3937: T = c3821 * c3930;
-            let c3938: T = c3791 + c3937;
-            let c3939: T = c3823 * c3930;
-            let c3940: T = c3761 + c3939;
-            let c3941: T = c3828 * c3930;
-            let c3942: T = c3793 + c3941;
-            let c3943: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3831;
-            let c3944: T = c3897 * c3943;
-            let c3945: T = c3766 + c3944;
-            let c3946: T = c3816 * c3943;
-            let c3947: T = c3768 + c3946;
-            let c3948: T = c3818 * c3943;
-            let c3949: T = c3770 + c3948;
-            let c3950: T = c3821 * c3943;
-            let c3951: T = c3772 + c3950;
-            let c3952: T = c3823 * c3943;
-            let c3953: T = c3774 + c3952;
-            let c3954: T = c3828 * c3943;
-            let c3955: T = c3776 + c3954;
-            let c3956: T = c3831 * c3943;
-            let c3957: T = c3778 + c3956;
-            let c3958: T = c3806 - c3810;
-            let c3959: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3835;
-            let c3960: T = c3958 * c3959;
-            let c3961: T = c3900 + c3960;
-            let c3962: T = c3835 * c3959;
-            let c3963: T = c3902 + c3962;
-            let c3964: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3837;
-            let c3965: T = c3958 * c3964;
-            let c3966: T = c3905 + c3965;
-            let c3967: T = c3835 * c3964;
-            let c3968: T = c3907 + c3967;
-            let c3969: T = c3837 * c3964;
-            let c3970: T = c3909 + c3969;
-            let c3971: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3840;
-            let c3972: T = c3958 * c3971;
-            let c3973: T = c3912 + c3972;
-            let c3974: T = c3835 * c3971;
-            let c3975: T = c3914 + c3974;
-            let c3976: T = c3837 * c3971;
-            let c3977: T = c3916 + c3976;
-            let c3978: T = c3840 * c3971;
-            let c3979: T = c3918 + c3978;
-            let c3980: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3842;
-            let c3981: T = c3958 * c3980;
-            let c3982: T = c3921 + c3981;
-            let c3983: T = c3835 * c3980;
-            let c3984: T = c3923 + c3983;
-            let c3985: T = c3837 * c3980;
-            let c3986: T = c3925 + c3985;
-            let c3987: T = c3840 * c3980;
-            let c3988: T = c3927 + c3987;
-            let c3989: T = c3842 * c3980;
-            let c3990: T = c3929 + c3989;
-            let c3991: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3847;
-            let c3992: T = c3958 * c3991;
-            let c3993: T = c3932 + c3992;
-            let c3994: T = c3835 * c3991;
-            let c3995: T = c3934 + c3994;
-            let c3996: T = c3837 * c3991;
-            let c3997: T = c3936 + c3996;
-            let c3998: T = c3840 * c3991;
-            let c3999: T = c3938 + c3998;
-            let c4000: T = c3842 * c3991;
-            let c4001: T = c3940 + c4000;
-            let c4002: T = c3847 * c3991;
-            let c4003: T = c3942 + c4002;
-            let c4004: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3850;
-            let c4005: T = c3958 * c4004;
-            let c4006: T = c3945 + c4005;
-            let c4007: T = c3835 * c4004;
-            let c4008: T = c3947 + c4007;
-            let c4009: T = c3837 * c4004;
-            let c4010: T = c3949 + c4009;
-            let c4011: T = c3840 * c4004;
-            let c4012: T = c3951 + c4011;
-            let c4013: T = c3842 * c4004;
-            let c4014: T = c3953 + c4013;
-            let c4015: T = c3847 * c4004;
-            let c4016: T = c3955 + c4015;
-            let c4017: T = c3850 * c4004;
-            let c4018: T = c3957 + c4017;
-            let c4019: T = c3807 - c3811;
-            let c4020: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c3852;
-            let c4021: T = c4019 * c4020;
-            let c4022: T = c3961 + c4021;
-            let c4023: T = c3852 * c4020;
-            let c4024: T = c3963 + c4023;
-            let c4025: T = c117 * c4019;
-            let c4026: T = c3966 + c4025;
-            let c4027: T = c117 * c3852;
-            let c4028: T = c3968 + c4027;
-            let c4029: T = c122 + c3970;
-            let c4030: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c3853;
-            let c4031: T = c4019 * c4030;
-            let c4032: T = c3973 + c4031;
-            let c4033: T = c3852 * c4030;
-            let c4034: T = c3975 + c4033;
-            let c4035: T = c60 * c4030;
-            let c4036: T = c3977 + c4035;
-            let c4037: T = c3853 * c4030;
-            let c4038: T = c3979 + c4037;
-            let c4039: T = c272 * c4019;
-            let c4040: T = c3982 + c4039;
-            let c4041: T = c272 * c3852;
-            let c4042: T = c3984 + c4041;
-            let c4043: T = c277 + c3986;
-            let c4044: T = c272 * c3853;
-            let c4045: T = c3988 + c4044;
-            let c4046: T = c281 + c3990;
-            let c4047: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c3856;
-            let c4048: T = c4019 * c4047;
-            let c4049: T = c3993 + c4048;
-            let c4050: T = c3852 * c4047;
-            let c4051: T = c3995 + c4050;
-            let c4052: T = c60 * c4047;
-            let c4053: T = c3997 + c4052;
-            let c4054: T = c3853 * c4047;
-            let c4055: T = c3999 + c4054;
-            let c4056: T = c140 * c4047;
-            let c4057: T = c4001 + c4056;
-            let c4058: T = c3856 * c4047;
-            let c4059: T = c4003 + c4058;
-            let c4060: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c3857;
-            let c4061: T = c4019 * c4060;
-            let c4062: T = c4006 + c4061;
-            let c4063: T = c3852 * c4060;
-            let c4064: T = c4008 + c4063;
-            let c4065: T = c60 * c4060;
-            let c4066: T = c4010 + c4065;
-            let c4067: T = c3853 * c4060;
-            let c4068: T = c4012 + c4067;
-            let c4069: T = c140 * c4060;
-            let c4070: T = c4014 + c4069;
-            let c4071: T = c3856 * c4060;
-            let c4072: T = c4016 + c4071;
-            let c4073: T = c3857 * c4060;
-            let c4074: T = c4018 + c4073;
-            let c4075: T = c3808 - c3812;
-            let c4076: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c4075;
-            let c4077: T = c4022 + c4076;
-            let c4078: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c4024;
-            let c4079: T = c4032 + c4076;
-            let c4080: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c4034;
-            let c4081: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                + c4038;
-            let c4083: T = c4075 * <T as ::mpc_runtime::Scalar>::constant(2.6);
-            let c4084: T = c4049 + c4083;
-            let c4086: T = c4051 + <T as ::mpc_runtime::Scalar>::constant(0.26);
-            let c4087: T = c4055 + <T as ::mpc_runtime::Scalar>::constant(0.26);
-            let c4089: T = c4059
-                + <T as ::mpc_runtime::Scalar>::constant(3.3800000000000003);
-            qp.h[0usize][0usize] = c4078;
-            qp.h[1usize][0usize] = c4028;
-            qp.h[0usize][1usize] = c4028;
-            qp.h[1usize][1usize] = c4029;
-            qp.h[2usize][0usize] = c4080;
-            qp.h[0usize][2usize] = c4080;
-            qp.h[2usize][1usize] = c4036;
-            qp.h[1usize][2usize] = c4036;
-            qp.h[2usize][2usize] = c4081;
-            qp.h[3usize][0usize] = c4042;
-            qp.h[0usize][3usize] = c4042;
-            qp.h[3usize][1usize] = c4043;
-            qp.h[1usize][3usize] = c4043;
-            qp.h[3usize][2usize] = c4045;
-            qp.h[2usize][3usize] = c4045;
-            qp.h[3usize][3usize] = c4046;
-            qp.h[4usize][0usize] = c4086;
-            qp.h[0usize][4usize] = c4086;
-            qp.h[4usize][1usize] = c4053;
-            qp.h[1usize][4usize] = c4053;
-            qp.h[4usize][2usize] = c4087;
-            qp.h[2usize][4usize] = c4087;
-            qp.h[4usize][3usize] = c4057;
-            qp.h[3usize][4usize] = c4057;
-            qp.h[4usize][4usize] = c4089;
-            qp.h[5usize][0usize] = c4064;
-            qp.h[0usize][5usize] = c4064;
-            qp.h[5usize][1usize] = c4066;
-            qp.h[1usize][5usize] = c4066;
-            qp.h[5usize][2usize] = c4068;
-            qp.h[2usize][5usize] = c4068;
-            qp.h[5usize][3usize] = c4070;
-            qp.h[3usize][5usize] = c4070;
-            qp.h[5usize][4usize] = c4072;
-            qp.h[4usize][5usize] = c4072;
-            qp.h[5usize][5usize] = c4074;
-            qp.g[0usize] = c4077;
-            qp.g[1usize] = c4026;
-            qp.g[2usize] = c4079;
-            qp.g[3usize] = c4040;
-            qp.g[4usize] = c4084;
-            qp.g[5usize] = c4062;
+            let c3856: T = self.jac[14][9] + (c3561 + T::constant(1.2) * c3798);
+            let c3857: T = c3562 + self.jac[14][10];
+            let c3897: T = self.obs[14][0] - reference.track[14][0];
+            let c3898: T = T::constant(10.0) * c3816;
+            let c3903: T = T::constant(10.0) * c3818;
+            let c3910: T = T::constant(10.0) * c3821;
+            let c3919: T = T::constant(10.0) * c3823;
+            let c3930: T = T::constant(10.0) * c3828;
+            let c3943: T = T::constant(10.0) * c3831;
+            let c3958: T = self.obs[14][1] - reference.track[14][1];
+            let c3959: T = T::constant(10.0) * c3835;
+            let c3964: T = T::constant(10.0) * c3837;
+            let c3971: T = T::constant(10.0) * c3840;
+            let c3980: T = T::constant(10.0) * c3842;
+            let c3991: T = T::constant(10.0) * c3847;
+            let c4004: T = T::constant(10.0) * c3850;
+            let c4019: T = self.obs[14][2] - reference.track[14][2];
+            let c4020: T = T::constant(2.0) * c3852;
+            let c4026: T = uprev[1] * T::constant(-0.2) - c7 + c1 * T::constant(1.4)
+                + c29 + c84 * c91 + c97 * c103 + c110 * c117 + c189 * c195 + c219 * c225
+                + c117 * c252 + c372 * c378 + c426 * c432 + c117 * c487 + c653 * c659
+                + c714 * c720 + c117 * c775 + c948 * c954 + c1009 * c1015 + c117 * c1070
+                + c1241 * c1247 + c1302 * c1308 + c117 * c1363 + c1536 * c1542
+                + c1597 * c1603 + c117 * c1658 + c1828 * c1834 + c1889 * c1895
+                + c117 * c1950 + c2123 * c2129 + c2184 * c2190 + c117 * c2245
+                + c2418 * c2424 + c2479 * c2485 + c117 * c2540 + c2714 * c2720
+                + c2775 * c2781 + c117 * c2836 + c3010 * c3016 + c3071 * c3077
+                + c117 * c3132 + c3306 * c3312 + c3367 * c3373 + c117 * c3428
+                + c3601 * c3607 + c3662 * c3668 + c117 * c3723 + c3897 * c3903
+                + c3958 * c3964 + c117 * c4019;
+            let c4028: T = c55 * c91 + c57 * c103 + c59 * c117 + c152 * c195
+                + c158 * c225 + c117 * c162 + c312 * c378 + c323 * c432 + c117 * c332
+                + c576 * c659 + c594 * c720 + c117 * c610 + c867 * c954 + c886 * c1015
+                + c117 * c903 + c1162 * c1247 + c1181 * c1308 + c117 * c1198
+                + c1455 * c1542 + c1474 * c1603 + c117 * c1491 + c1747 * c1834
+                + c1766 * c1895 + c117 * c1783 + c2042 * c2129 + c2061 * c2190
+                + c117 * c2078 + c2337 * c2424 + c2356 * c2485 + c117 * c2373
+                + c2633 * c2720 + c2652 * c2781 + c117 * c2669 + c2929 * c3016
+                + c2948 * c3077 + c117 * c2965 + c3225 * c3312 + c3244 * c3373
+                + c117 * c3261 + c3521 * c3607 + c3540 * c3668 + c117 * c3557
+                + c3816 * c3903 + c3835 * c3964 + c117 * c3852;
+            let c4029: T = c122
+                + (c122
+                    + (c122
+                        + (c122
+                            + (c122
+                                + (c122
+                                    + (c122
+                                        + (c122
+                                            + (c122
+                                                + (c122
+                                                    + (c122
+                                                        + (c122
+                                                            + (c122
+                                                                + (c122
+                                                                    + (T::constant(1.4) + c56 * c91 + c58 * c103 + c122
+                                                                        + c154 * c195 + c160 * c225) + c314 * c378 + c325 * c432)
+                                                                + c578 * c659 + c596 * c720) + c869 * c954 + c888 * c1015)
+                                                        + c1164 * c1247 + c1183 * c1308) + c1457 * c1542
+                                                    + c1476 * c1603) + c1749 * c1834 + c1768 * c1895)
+                                            + c2044 * c2129 + c2063 * c2190) + c2339 * c2424
+                                        + c2358 * c2485) + c2635 * c2720 + c2654 * c2781)
+                                + c2931 * c3016 + c2950 * c3077) + c3227 * c3312
+                            + c3246 * c3373) + c3523 * c3607 + c3542 * c3668)
+                    + c3818 * c3903 + c3837 * c3964);
+            let c4030: T = T::constant(2.0) * c3853;
+            let c4036: T = c154 * c202 + c160 * c232 + c60 * c263 + c314 * c385
+                + c325 * c439 + c60 * c498 + c578 * c666 + c596 * c727 + c60 * c786
+                + c869 * c961 + c888 * c1022 + c60 * c1081 + c1164 * c1254
+                + c1183 * c1315 + c60 * c1374 + c1457 * c1549 + c1476 * c1610
+                + c60 * c1669 + c1749 * c1841 + c1768 * c1902 + c60 * c1961
+                + c2044 * c2136 + c2063 * c2197 + c60 * c2256 + c2339 * c2431
+                + c2358 * c2492 + c60 * c2551 + c2635 * c2727 + c2654 * c2788
+                + c60 * c2847 + c2931 * c3023 + c2950 * c3084 + c60 * c3143
+                + c3227 * c3319 + c3246 * c3380 + c60 * c3439 + c3523 * c3614
+                + c3542 * c3675 + c60 * c3734 + c3818 * c3910 + c3837 * c3971
+                + c60 * c4030;
+            let c4040: T = c1 * T::constant(-0.2) - c7 + c3 * T::constant(1.4)
+                + c5 * T::constant(-0.2) + c189 * c210 + c219 * c241 + c252 * c272
+                + c372 * c394 + c426 * c448 + c272 * c487 + c653 * c675 + c714 * c736
+                + c272 * c775 + c948 * c970 + c1009 * c1031 + c272 * c1070
+                + c1241 * c1263 + c1302 * c1324 + c272 * c1363 + c1536 * c1558
+                + c1597 * c1619 + c272 * c1658 + c1828 * c1850 + c1889 * c1911
+                + c272 * c1950 + c2123 * c2145 + c2184 * c2206 + c272 * c2245
+                + c2418 * c2440 + c2479 * c2501 + c272 * c2540 + c2714 * c2736
+                + c2775 * c2797 + c272 * c2836 + c3010 * c3032 + c3071 * c3093
+                + c272 * c3132 + c3306 * c3328 + c3367 * c3389 + c272 * c3428
+                + c3601 * c3623 + c3662 * c3684 + c272 * c3723 + c3897 * c3919
+                + c3958 * c3980 + c272 * c4019;
+            let c4042: T = c152 * c210 + c158 * c241 + c162 * c272 + c312 * c394
+                + c323 * c448 + c272 * c332 + c576 * c675 + c594 * c736 + c272 * c610
+                + c867 * c970 + c886 * c1031 + c272 * c903 + c1162 * c1263
+                + c1181 * c1324 + c272 * c1198 + c1455 * c1558 + c1474 * c1619
+                + c272 * c1491 + c1747 * c1850 + c1766 * c1911 + c272 * c1783
+                + c2042 * c2145 + c2061 * c2206 + c272 * c2078 + c2337 * c2440
+                + c2356 * c2501 + c272 * c2373 + c2633 * c2736 + c2652 * c2797
+                + c272 * c2669 + c2929 * c3032 + c2948 * c3093 + c272 * c2965
+                + c3225 * c3328 + c3244 * c3389 + c272 * c3261 + c3521 * c3623
+                + c3540 * c3684 + c272 * c3557 + c3816 * c3919 + c3835 * c3980
+                + c272 * c3852;
+            let c4043: T = c277
+                + (c277
+                    + (c277
+                        + (c277
+                            + (c277
+                                + (c277
+                                    + (c277
+                                        + (c277
+                                            + (c277
+                                                + (c277
+                                                    + (c277
+                                                        + (c277
+                                                            + (c277
+                                                                + (T::constant(-0.2) + c154 * c210 + c160 * c241 + c277
+                                                                    + c314 * c394 + c325 * c448) + c578 * c675 + c596 * c736)
+                                                            + c869 * c970 + c888 * c1031) + c1164 * c1263
+                                                        + c1183 * c1324) + c1457 * c1558 + c1476 * c1619)
+                                                + c1749 * c1850 + c1768 * c1911) + c2044 * c2145
+                                            + c2063 * c2206) + c2339 * c2440 + c2358 * c2501)
+                                    + c2635 * c2736 + c2654 * c2797) + c2931 * c3032
+                                + c2950 * c3093) + c3227 * c3328 + c3246 * c3389)
+                        + c3523 * c3623 + c3542 * c3684) + c3818 * c3919
+                    + c3837 * c3980);
+            let c4045: T = c135 * c210 + c137 * c241 + c139 * c272 + c317 * c394
+                + c328 * c448 + c272 * c333 + c581 * c675 + c599 * c736 + c272 * c611
+                + c872 * c970 + c891 * c1031 + c272 * c904 + c1167 * c1263
+                + c1186 * c1324 + c272 * c1199 + c1460 * c1558 + c1479 * c1619
+                + c272 * c1492 + c1752 * c1850 + c1771 * c1911 + c272 * c1784
+                + c2047 * c2145 + c2066 * c2206 + c272 * c2079 + c2342 * c2440
+                + c2361 * c2501 + c272 * c2374 + c2638 * c2736 + c2657 * c2797
+                + c272 * c2670 + c2934 * c3032 + c2953 * c3093 + c272 * c2966
+                + c3230 * c3328 + c3249 * c3389 + c272 * c3262 + c3526 * c3623
+                + c3545 * c3684 + c272 * c3558 + c3821 * c3919 + c3840 * c3980
+                + c272 * c3853;
+            let c4046: T = c281
+                + (c281
+                    + (c281
+                        + (c281
+                            + (c281
+                                + (c281
+                                    + (c281
+                                        + (c281
+                                            + (c281
+                                                + (c281
+                                                    + (c281
+                                                        + (c281
+                                                            + (c281
+                                                                + (T::constant(1.4) + c136 * c210 + c138 * c241 + c281
+                                                                    + c319 * c394 + c330 * c448) + c583 * c675 + c601 * c736)
+                                                            + c874 * c970 + c893 * c1031) + c1169 * c1263
+                                                        + c1188 * c1324) + c1462 * c1558 + c1481 * c1619)
+                                                + c1754 * c1850 + c1773 * c1911) + c2049 * c2145
+                                            + c2068 * c2206) + c2344 * c2440 + c2363 * c2501)
+                                    + c2640 * c2736 + c2659 * c2797) + c2936 * c3032
+                                + c2955 * c3093) + c3232 * c3328 + c3251 * c3389)
+                        + c3528 * c3623 + c3547 * c3684) + c3823 * c3919
+                    + c3842 * c3980);
+            let c4047: T = T::constant(2.0) * c3856;
+            let c4053: T = c314 * c405 + c325 * c459 + c60 * c515 + c578 * c686
+                + c596 * c747 + c60 * c803 + c869 * c981 + c888 * c1042 + c60 * c1098
+                + c1164 * c1274 + c1183 * c1335 + c60 * c1391 + c1457 * c1569
+                + c1476 * c1630 + c60 * c1686 + c1749 * c1861 + c1768 * c1922
+                + c60 * c1978 + c2044 * c2156 + c2063 * c2217 + c60 * c2273
+                + c2339 * c2451 + c2358 * c2512 + c60 * c2568 + c2635 * c2747
+                + c2654 * c2808 + c60 * c2864 + c2931 * c3043 + c2950 * c3104
+                + c60 * c3160 + c3227 * c3339 + c3246 * c3400 + c60 * c3456
+                + c3523 * c3634 + c3542 * c3695 + c60 * c3751 + c3818 * c3930
+                + c3837 * c3991 + c60 * c4047;
+            let c4057: T = c319 * c405 + c330 * c459 + c140 * c515 + c583 * c686
+                + c601 * c747 + c140 * c803 + c874 * c981 + c893 * c1042 + c140 * c1098
+                + c1169 * c1274 + c1188 * c1335 + c140 * c1391 + c1462 * c1569
+                + c1481 * c1630 + c140 * c1686 + c1754 * c1861 + c1773 * c1922
+                + c140 * c1978 + c2049 * c2156 + c2068 * c2217 + c140 * c2273
+                + c2344 * c2451 + c2363 * c2512 + c140 * c2568 + c2640 * c2747
+                + c2659 * c2808 + c140 * c2864 + c2936 * c3043 + c2955 * c3104
+                + c140 * c3160 + c3232 * c3339 + c3251 * c3400 + c140 * c3456
+                + c3528 * c3634 + c3547 * c3695 + c140 * c3751 + c3823 * c3930
+                + c3842 * c3991 + c140 * c4047;
+            let c4060: T = T::constant(2.0) * c3857;
+            let c4062: T = c29 - c7 + c5 * T::constant(1.2) + c372 * c415 + c426 * c472
+                + c487 * c528 + c653 * c699 + c714 * c760 + c775 * c816 + c948 * c994
+                + c1009 * c1055 + c1070 * c1111 + c1241 * c1287 + c1302 * c1348
+                + c1363 * c1404 + c1536 * c1582 + c1597 * c1643 + c1658 * c1699
+                + c1828 * c1874 + c1889 * c1935 + c1950 * c1991 + c2123 * c2169
+                + c2184 * c2230 + c2245 * c2286 + c2418 * c2464 + c2479 * c2525
+                + c2540 * c2581 + c2714 * c2760 + c2775 * c2821 + c2836 * c2877
+                + c3010 * c3056 + c3071 * c3117 + c3132 * c3173 + c3306 * c3352
+                + c3367 * c3413 + c3428 * c3469 + c3601 * c3647 + c3662 * c3708
+                + c3723 * c3764 + c3897 * c3943 + c3958 * c4004 + c4019 * c4060;
+            let c4064: T = c312 * c415 + c323 * c472 + c332 * c528 + c576 * c699
+                + c594 * c760 + c610 * c816 + c867 * c994 + c886 * c1055 + c903 * c1111
+                + c1162 * c1287 + c1181 * c1348 + c1198 * c1404 + c1455 * c1582
+                + c1474 * c1643 + c1491 * c1699 + c1747 * c1874 + c1766 * c1935
+                + c1783 * c1991 + c2042 * c2169 + c2061 * c2230 + c2078 * c2286
+                + c2337 * c2464 + c2356 * c2525 + c2373 * c2581 + c2633 * c2760
+                + c2652 * c2821 + c2669 * c2877 + c2929 * c3056 + c2948 * c3117
+                + c2965 * c3173 + c3225 * c3352 + c3244 * c3413 + c3261 * c3469
+                + c3521 * c3647 + c3540 * c3708 + c3557 * c3764 + c3816 * c3943
+                + c3835 * c4004 + c3852 * c4060;
+            let c4066: T = c314 * c415 + c325 * c472 + c60 * c528 + c578 * c699
+                + c596 * c760 + c60 * c816 + c869 * c994 + c888 * c1055 + c60 * c1111
+                + c1164 * c1287 + c1183 * c1348 + c60 * c1404 + c1457 * c1582
+                + c1476 * c1643 + c60 * c1699 + c1749 * c1874 + c1768 * c1935
+                + c60 * c1991 + c2044 * c2169 + c2063 * c2230 + c60 * c2286
+                + c2339 * c2464 + c2358 * c2525 + c60 * c2581 + c2635 * c2760
+                + c2654 * c2821 + c60 * c2877 + c2931 * c3056 + c2950 * c3117
+                + c60 * c3173 + c3227 * c3352 + c3246 * c3413 + c60 * c3469
+                + c3523 * c3647 + c3542 * c3708 + c60 * c3764 + c3818 * c3943
+                + c3837 * c4004 + c60 * c4060;
+            let c4068: T = c317 * c415 + c328 * c472 + c333 * c528 + c581 * c699
+                + c599 * c760 + c611 * c816 + c872 * c994 + c891 * c1055 + c904 * c1111
+                + c1167 * c1287 + c1186 * c1348 + c1199 * c1404 + c1460 * c1582
+                + c1479 * c1643 + c1492 * c1699 + c1752 * c1874 + c1771 * c1935
+                + c1784 * c1991 + c2047 * c2169 + c2066 * c2230 + c2079 * c2286
+                + c2342 * c2464 + c2361 * c2525 + c2374 * c2581 + c2638 * c2760
+                + c2657 * c2821 + c2670 * c2877 + c2934 * c3056 + c2953 * c3117
+                + c2966 * c3173 + c3230 * c3352 + c3249 * c3413 + c3262 * c3469
+                + c3526 * c3647 + c3545 * c3708 + c3558 * c3764 + c3821 * c3943
+                + c3840 * c4004 + c3853 * c4060;
+            let c4070: T = T::constant(-0.2) + c319 * c415 + c330 * c472 + c140 * c528
+                + c583 * c699 + c601 * c760 + c140 * c816 + c874 * c994 + c893 * c1055
+                + c140 * c1111 + c1169 * c1287 + c1188 * c1348 + c140 * c1404
+                + c1462 * c1582 + c1481 * c1643 + c140 * c1699 + c1754 * c1874
+                + c1773 * c1935 + c140 * c1991 + c2049 * c2169 + c2068 * c2230
+                + c140 * c2286 + c2344 * c2464 + c2363 * c2525 + c140 * c2581
+                + c2640 * c2760 + c2659 * c2821 + c140 * c2877 + c2936 * c3056
+                + c2955 * c3117 + c140 * c3173 + c3232 * c3352 + c3251 * c3413
+                + c140 * c3469 + c3528 * c3647 + c3547 * c3708 + c140 * c3764
+                + c3823 * c3943 + c3842 * c4004 + c140 * c4060;
+            let c4072: T = c295 * c415 + c297 * c472 + c299 * c528 + c587 * c699
+                + c605 * c760 + c613 * c816 + c879 * c994 + c898 * c1055 + c907 * c1111
+                + c1174 * c1287 + c1193 * c1348 + c1202 * c1404 + c1467 * c1582
+                + c1486 * c1643 + c1495 * c1699 + c1759 * c1874 + c1778 * c1935
+                + c1787 * c1991 + c2054 * c2169 + c2073 * c2230 + c2082 * c2286
+                + c2349 * c2464 + c2368 * c2525 + c2377 * c2581 + c2645 * c2760
+                + c2664 * c2821 + c2673 * c2877 + c2941 * c3056 + c2960 * c3117
+                + c2969 * c3173 + c3237 * c3352 + c3256 * c3413 + c3265 * c3469
+                + c3533 * c3647 + c3552 * c3708 + c3561 * c3764 + c3828 * c3943
+                + c3847 * c4004 + c3856 * c4060;
+            let c4074: T = T::constant(1.2) + c296 * c415 + c298 * c472 + c300 * c528
+                + c590 * c699 + c608 * c760 + c614 * c816 + c882 * c994 + c901 * c1055
+                + c908 * c1111 + c1177 * c1287 + c1196 * c1348 + c1203 * c1404
+                + c1470 * c1582 + c1489 * c1643 + c1496 * c1699 + c1762 * c1874
+                + c1781 * c1935 + c1788 * c1991 + c2057 * c2169 + c2076 * c2230
+                + c2083 * c2286 + c2352 * c2464 + c2371 * c2525 + c2378 * c2581
+                + c2648 * c2760 + c2667 * c2821 + c2674 * c2877 + c2944 * c3056
+                + c2963 * c3117 + c2970 * c3173 + c3240 * c3352 + c3259 * c3413
+                + c3266 * c3469 + c3536 * c3647 + c3555 * c3708 + c3562 * c3764
+                + c3831 * c3943 + c3850 * c4004 + c3857 * c4060;
+            let c4075: T = self.obs[14][3] - reference.track[14][3];
+            let c4076: T = T::constant(0.2) * c4075;
+            let c4077: T = c13 + uprev[0] * T::constant(-0.2)
+                + c0 * T::constant(0.6000000000000001) + c25 + c84 * c86 + c97 * c98
+                + c110 * c112
+                + (self.obs[0][3] - reference.track[0][3]) * T::constant(0.2)
+                + c189 * c190 + c219 * c220 + c252 * c253 + c284 + c372 * c373
+                + c426 * c427 + c487 * c488 + c544 + c653 * c654 + c714 * c715
+                + c775 * c776 + c832 + c948 * c949 + c1009 * c1010 + c1070 * c1071
+                + c1127 + c1241 * c1242 + c1302 * c1303 + c1363 * c1364 + c1420
+                + c1536 * c1537 + c1597 * c1598 + c1658 * c1659 + c1715 + c1828 * c1829
+                + c1889 * c1890 + c1950 * c1951 + c2007 + c2123 * c2124 + c2184 * c2185
+                + c2245 * c2246 + c2302 + c2418 * c2419 + c2479 * c2480 + c2540 * c2541
+                + c2597 + c2714 * c2715 + c2775 * c2776 + c2836 * c2837 + c2893
+                + c3010 * c3011 + c3071 * c3072 + c3132 * c3133 + c3189 + c3306 * c3307
+                + c3367 * c3368 + c3428 * c3429 + c3485 + c3601 * c3602 + c3662 * c3663
+                + c3723 * c3724 + c3780 + c3897 * c3898 + c3958 * c3959 + c4019 * c4020
+                + c4076;
+            let c4078: T = T::constant(0.020000000000000004)
+                + (T::constant(0.020000000000000004)
+                    + (T::constant(0.020000000000000004)
+                        + (T::constant(0.020000000000000004)
+                            + (T::constant(0.020000000000000004)
+                                + (T::constant(0.020000000000000004)
+                                    + (T::constant(0.020000000000000004)
+                                        + (T::constant(0.020000000000000004)
+                                            + (T::constant(0.020000000000000004)
+                                                + (T::constant(0.020000000000000004)
+                                                    + (T::constant(0.020000000000000004)
+                                                        + (T::constant(0.020000000000000004)
+                                                            + (T::constant(0.020000000000000004)
+                                                                + (T::constant(0.020000000000000004)
+                                                                    + (T::constant(0.6000000000000001) + c55 * c86 + c57 * c98
+                                                                        + c59 * c112 + T::constant(0.020000000000000004)
+                                                                        + c152 * c190 + c158 * c220 + c162 * c253) + c312 * c373
+                                                                    + c323 * c427 + c332 * c488) + c576 * c654 + c594 * c715
+                                                                + c610 * c776) + c867 * c949 + c886 * c1010 + c903 * c1071)
+                                                        + c1162 * c1242 + c1181 * c1303 + c1198 * c1364)
+                                                    + c1455 * c1537 + c1474 * c1598 + c1491 * c1659)
+                                                + c1747 * c1829 + c1766 * c1890 + c1783 * c1951)
+                                            + c2042 * c2124 + c2061 * c2185 + c2078 * c2246)
+                                        + c2337 * c2419 + c2356 * c2480 + c2373 * c2541)
+                                    + c2633 * c2715 + c2652 * c2776 + c2669 * c2837)
+                                + c2929 * c3011 + c2948 * c3072 + c2965 * c3133)
+                            + c3225 * c3307 + c3244 * c3368 + c3261 * c3429)
+                        + c3521 * c3602 + c3540 * c3663 + c3557 * c3724) + c3816 * c3898
+                    + c3835 * c3959 + c3852 * c4020);
+            let c4079: T = c13 + c0 * T::constant(-0.2)
+                + c2 * T::constant(0.6000000000000001) + c4 * T::constant(-0.2)
+                + c189 * c202 + c219 * c232 + c252 * c263 + c284 + c372 * c385
+                + c426 * c439 + c487 * c498 + c544 + c653 * c666 + c714 * c727
+                + c775 * c786 + c832 + c948 * c961 + c1009 * c1022 + c1070 * c1081
+                + c1127 + c1241 * c1254 + c1302 * c1315 + c1363 * c1374 + c1420
+                + c1536 * c1549 + c1597 * c1610 + c1658 * c1669 + c1715 + c1828 * c1841
+                + c1889 * c1902 + c1950 * c1961 + c2007 + c2123 * c2136 + c2184 * c2197
+                + c2245 * c2256 + c2302 + c2418 * c2431 + c2479 * c2492 + c2540 * c2551
+                + c2597 + c2714 * c2727 + c2775 * c2788 + c2836 * c2847 + c2893
+                + c3010 * c3023 + c3071 * c3084 + c3132 * c3143 + c3189 + c3306 * c3319
+                + c3367 * c3380 + c3428 * c3439 + c3485 + c3601 * c3614 + c3662 * c3675
+                + c3723 * c3734 + c3780 + c3897 * c3910 + c3958 * c3971 + c4019 * c4030
+                + c4076;
+            let c4080: T = T::constant(0.020000000000000004)
+                + (T::constant(0.020000000000000004)
+                    + (T::constant(0.020000000000000004)
+                        + (T::constant(0.020000000000000004)
+                            + (T::constant(0.020000000000000004)
+                                + (T::constant(0.020000000000000004)
+                                    + (T::constant(0.020000000000000004)
+                                        + (T::constant(0.020000000000000004)
+                                            + (T::constant(0.020000000000000004)
+                                                + (T::constant(0.020000000000000004)
+                                                    + (T::constant(0.020000000000000004)
+                                                        + (T::constant(0.020000000000000004)
+                                                            + (T::constant(0.020000000000000004)
+                                                                + (T::constant(0.020000000000000004)
+                                                                    + (T::constant(-0.2) + c152 * c202 + c158 * c232
+                                                                        + c162 * c263) + c312 * c385 + c323 * c439 + c332 * c498)
+                                                                + c576 * c666 + c594 * c727 + c610 * c786) + c867 * c961
+                                                            + c886 * c1022 + c903 * c1081) + c1162 * c1254
+                                                        + c1181 * c1315 + c1198 * c1374) + c1455 * c1549
+                                                    + c1474 * c1610 + c1491 * c1669) + c1747 * c1841
+                                                + c1766 * c1902 + c1783 * c1961) + c2042 * c2136
+                                            + c2061 * c2197 + c2078 * c2256) + c2337 * c2431
+                                        + c2356 * c2492 + c2373 * c2551) + c2633 * c2727
+                                    + c2652 * c2788 + c2669 * c2847) + c2929 * c3023
+                                + c2948 * c3084 + c2965 * c3143) + c3225 * c3319
+                            + c3244 * c3380 + c3261 * c3439) + c3521 * c3614
+                        + c3540 * c3675 + c3557 * c3734) + c3816 * c3910 + c3835 * c3971
+                    + c3852 * c4030);
+            let c4081: T = T::constant(0.020000000000000004)
+                + (T::constant(0.020000000000000004)
+                    + (T::constant(0.020000000000000004)
+                        + (T::constant(0.020000000000000004)
+                            + (T::constant(0.020000000000000004)
+                                + (T::constant(0.020000000000000004)
+                                    + (T::constant(0.020000000000000004)
+                                        + (T::constant(0.020000000000000004)
+                                            + (T::constant(0.020000000000000004)
+                                                + (T::constant(0.020000000000000004)
+                                                    + (T::constant(0.020000000000000004)
+                                                        + (T::constant(0.020000000000000004)
+                                                            + (T::constant(0.020000000000000004)
+                                                                + (T::constant(0.020000000000000004)
+                                                                    + (T::constant(0.6000000000000001) + c135 * c202
+                                                                        + c137 * c232 + c139 * c263) + c317 * c385 + c328 * c439
+                                                                    + c333 * c498) + c581 * c666 + c599 * c727 + c611 * c786)
+                                                            + c872 * c961 + c891 * c1022 + c904 * c1081) + c1167 * c1254
+                                                        + c1186 * c1315 + c1199 * c1374) + c1460 * c1549
+                                                    + c1479 * c1610 + c1492 * c1669) + c1752 * c1841
+                                                + c1771 * c1902 + c1784 * c1961) + c2047 * c2136
+                                            + c2066 * c2197 + c2079 * c2256) + c2342 * c2431
+                                        + c2361 * c2492 + c2374 * c2551) + c2638 * c2727
+                                    + c2657 * c2788 + c2670 * c2847) + c2934 * c3023
+                                + c2953 * c3084 + c2966 * c3143) + c3230 * c3319
+                            + c3249 * c3380 + c3262 * c3439) + c3526 * c3614
+                        + c3545 * c3675 + c3558 * c3734) + c3821 * c3910 + c3840 * c3971
+                    + c3853 * c4030);
+            let c4084: T = c13 + c25 + c4 * T::constant(0.4) + c372 * c405 + c426 * c459
+                + c487 * c515 + c544 + c653 * c686 + c714 * c747 + c775 * c803
+                + T::constant(0.4) * c831 + c948 * c981 + c1009 * c1042 + c1070 * c1098
+                + T::constant(0.6000000000000001) * c1126 + c1241 * c1274 + c1302 * c1335
+                + c1363 * c1391 + c1419 * T::constant(0.8) + c1536 * c1569
+                + c1597 * c1630 + c1658 * c1686 + c1714 + c1828 * c1861 + c1889 * c1922
+                + c1950 * c1978 + T::constant(1.2) * c2006 + c2123 * c2156
+                + c2184 * c2217 + c2245 * c2273 + T::constant(1.4) * c2301
+                + c2418 * c2451 + c2479 * c2512 + c2540 * c2568
+                + c2596 * T::constant(1.5999999999999999) + c2714 * c2747 + c2775 * c2808
+                + c2836 * c2864 + c2892 * T::constant(1.7999999999999998) + c3010 * c3043
+                + c3071 * c3104 + c3132 * c3160 + c3188 * T::constant(1.9999999999999998)
+                + c3306 * c3339 + c3367 * c3400 + c3428 * c3456
+                + c3484 * T::constant(2.1999999999999997) + c3601 * c3634 + c3662 * c3695
+                + c3723 * c3751 + c3779 * T::constant(2.4) + c3897 * c3930
+                + c3958 * c3991 + c4019 * c4047 + c4075 * T::constant(2.6);
+            let c4086: T = T::constant(0.1)
+                + (T::constant(0.08000000000000002)
+                    + (T::constant(0.020000000000000004)
+                        + (c312 * c405 + c323 * c459 + c332 * c515) + c576 * c686
+                        + c594 * c747 + c610 * c803 + T::constant(0.04000000000000001)
+                        + c867 * c981 + c886 * c1042 + c903 * c1098
+                        + T::constant(0.06000000000000001) + c1162 * c1274
+                        + c1181 * c1335 + c1198 * c1391) + c1455 * c1569 + c1474 * c1630
+                    + c1491 * c1686) + c1747 * c1861 + c1766 * c1922 + c1783 * c1978
+                + T::constant(0.12) + c2042 * c2156 + c2061 * c2217 + c2078 * c2273
+                + T::constant(0.13999999999999999) + c2337 * c2451 + c2356 * c2512
+                + c2373 * c2568 + T::constant(0.16) + c2633 * c2747 + c2652 * c2808
+                + c2669 * c2864 + T::constant(0.18) + c2929 * c3043 + c2948 * c3104
+                + c2965 * c3160 + T::constant(0.19999999999999998) + c3225 * c3339
+                + c3244 * c3400 + c3261 * c3456 + T::constant(0.21999999999999997)
+                + c3521 * c3634 + c3540 * c3695 + c3557 * c3751 + T::constant(0.24)
+                + c3816 * c3930 + c3835 * c3991 + c3852 * c4047 + T::constant(0.26);
+            let c4087: T = T::constant(0.1)
+                + (T::constant(0.08000000000000002)
+                    + (T::constant(0.020000000000000004)
+                        + (T::constant(-0.2) + c317 * c405 + c328 * c459 + c333 * c515)
+                        + c581 * c686 + c599 * c747 + c611 * c803
+                        + T::constant(0.04000000000000001) + c872 * c981 + c891 * c1042
+                        + c904 * c1098 + T::constant(0.06000000000000001) + c1167 * c1274
+                        + c1186 * c1335 + c1199 * c1391) + c1460 * c1569 + c1479 * c1630
+                    + c1492 * c1686) + c1752 * c1861 + c1771 * c1922 + c1784 * c1978
+                + T::constant(0.12) + c2047 * c2156 + c2066 * c2217 + c2079 * c2273
+                + T::constant(0.13999999999999999) + c2342 * c2451 + c2361 * c2512
+                + c2374 * c2568 + T::constant(0.16) + c2638 * c2747 + c2657 * c2808
+                + c2670 * c2864 + T::constant(0.18) + c2934 * c3043 + c2953 * c3104
+                + c2966 * c3160 + T::constant(0.19999999999999998) + c3230 * c3339
+                + c3249 * c3400 + c3262 * c3456 + T::constant(0.21999999999999997)
+                + c3526 * c3634 + c3545 * c3695 + c3558 * c3751 + T::constant(0.24)
+                + c3821 * c3930 + c3840 * c3991 + c3853 * c4047 + T::constant(0.26);
+            let c4089: T = T::constant(0.5)
+                + (T::constant(0.020000000000000004)
+                    + (T::constant(0.4) + c295 * c405 + c297 * c459 + c299 * c515)
+                    + c587 * c686 + c605 * c747 + c613 * c803
+                    + T::constant(0.08000000000000002) + c879 * c981 + c898 * c1042
+                    + c907 * c1098 + T::constant(0.18000000000000005) + c1174 * c1274
+                    + c1193 * c1335 + c1202 * c1391 + T::constant(0.32000000000000006)
+                    + c1467 * c1569 + c1486 * c1630 + c1495 * c1686) + c1759 * c1861
+                + c1778 * c1922 + c1787 * c1978 + T::constant(0.72) + c2054 * c2156
+                + c2073 * c2217 + c2082 * c2273 + T::constant(0.9799999999999999)
+                + c2349 * c2451 + c2368 * c2512 + c2377 * c2568
+                + T::constant(1.2799999999999998) + c2645 * c2747 + c2664 * c2808
+                + c2673 * c2864 + T::constant(1.6199999999999997) + c2941 * c3043
+                + c2960 * c3104 + c2969 * c3160 + T::constant(1.9999999999999996)
+                + c3237 * c3339 + c3256 * c3400 + c3265 * c3456
+                + T::constant(2.4199999999999995) + c3533 * c3634 + c3552 * c3695
+                + c3561 * c3751 + T::constant(2.88) + c3828 * c3930 + c3847 * c3991
+                + c3856 * c4047 + T::constant(3.3800000000000003);
+            qp.h[0][0] = c4078;
+            qp.h[1][0] = c4028;
+            qp.h[0][1] = c4028;
+            qp.h[1][1] = c4029;
+            qp.h[2][0] = c4080;
+            qp.h[0][2] = c4080;
+            qp.h[2][1] = c4036;
+            qp.h[1][2] = c4036;
+            qp.h[2][2] = c4081;
+            qp.h[3][0] = c4042;
+            qp.h[0][3] = c4042;
+            qp.h[3][1] = c4043;
+            qp.h[1][3] = c4043;
+            qp.h[3][2] = c4045;
+            qp.h[2][3] = c4045;
+            qp.h[3][3] = c4046;
+            qp.h[4][0] = c4086;
+            qp.h[0][4] = c4086;
+            qp.h[4][1] = c4053;
+            qp.h[1][4] = c4053;
+            qp.h[4][2] = c4087;
+            qp.h[2][4] = c4087;
+            qp.h[4][3] = c4057;
+            qp.h[3][4] = c4057;
+            qp.h[4][4] = c4089;
+            qp.h[5][0] = c4064;
+            qp.h[0][5] = c4064;
+            qp.h[5][1] = c4066;
+            qp.h[1][5] = c4066;
+            qp.h[5][2] = c4068;
+            qp.h[2][5] = c4068;
+            qp.h[5][3] = c4070;
+            qp.h[3][5] = c4070;
+            qp.h[5][4] = c4072;
+            qp.h[4][5] = c4072;
+            qp.h[5][5] = c4074;
+            qp.g[0] = c4077;
+            qp.g[1] = c4026;
+            qp.g[2] = c4079;
+            qp.g[3] = c4040;
+            qp.g[4] = c4084;
+            qp.g[5] = c4062;
         }
     }
     #[inline(always)]
@@ -4618,14 +1801,8 @@ for BicycleKernels<T> {
     ) {
         let p = params.scalars();
         let uprev = reference.previous_input.to_array();
-        let lo: [T; 2usize] = [
-            <T as ::mpc_runtime::Scalar>::constant(-2.0),
-            <T as ::mpc_runtime::Scalar>::constant(-0.5),
-        ];
-        let hi: [T; 2usize] = [
-            <T as ::mpc_runtime::Scalar>::constant(2.0),
-            <T as ::mpc_runtime::Scalar>::constant(0.5),
-        ];
+        let lo: [T; 2usize] = [T::constant(-2.0), T::constant(-0.5)];
+        let hi: [T; 2usize] = [T::constant(2.0), T::constant(0.5)];
         for j in 0..3usize {
             for i in 0..2usize {
                 qp.lb[j * 2usize + i] = lo[i];
@@ -4634,34 +1811,24 @@ for BicycleKernels<T> {
         }
         qp.lb[1usize] = ::mpc_runtime::Real::max(
             qp.lb[1usize],
-            uprev[1usize] + <T as ::mpc_runtime::Scalar>::constant(-0.3),
+            uprev[1usize] + T::constant(-0.3),
         );
         for j in 1..3usize {
-            qp.lba[0usize + (j - 1) * 1usize + 0usize] = <T as ::mpc_runtime::Scalar>::constant(
-                -0.3,
-            );
+            qp.lba[0usize + (j - 1) * 1usize + 0usize] = T::constant(-0.3);
         }
         qp.ub[1usize] = ::mpc_runtime::Real::min(
             qp.ub[1usize],
-            uprev[1usize] + <T as ::mpc_runtime::Scalar>::constant(0.3),
+            uprev[1usize] + T::constant(0.3),
         );
         for j in 1..3usize {
-            qp.uba[0usize + (j - 1) * 1usize + 0usize] = <T as ::mpc_runtime::Scalar>::constant(
-                0.3,
-            );
+            qp.uba[0usize + (j - 1) * 1usize + 0usize] = T::constant(0.3);
         }
     }
     fn increment_limits(params: &BicycleParams<T>) -> [(T, T); 2usize] {
         let p = params.scalars();
         let (lo, hi): ([T; 2usize], [T; 2usize]) = (
-            [
-                -<T as ::mpc_runtime::Real>::INFINITY,
-                <T as ::mpc_runtime::Scalar>::constant(-0.3),
-            ],
-            [
-                <T as ::mpc_runtime::Real>::INFINITY,
-                <T as ::mpc_runtime::Scalar>::constant(0.3),
-            ],
+            [-<T as ::mpc_runtime::Real>::INFINITY, T::constant(-0.3)],
+            [<T as ::mpc_runtime::Real>::INFINITY, T::constant(0.3)],
         );
         ::core::array::from_fn(|i| (lo[i], hi[i]))
     }
@@ -4690,13 +1857,13 @@ for BicycleKernels<T> {
             self.jac[k] = jac;
             let (obs, obs_jac) = Bicycle::observe(&next, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             let e = obs[2usize] - reference.track[k][2usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(1.0) * e * e;
+            cost += T::constant(1.0) * e * e;
             let e = obs[3usize] - reference.track[k][3usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(1.0) * e * e;
+            cost += T::constant(1.0) * e * e;
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
             self.obs[k] = obs;
@@ -4711,43 +1878,15 @@ for BicycleKernels<T> {
         for k in (0..15usize).rev() {
             let obs = &self.obs[k];
             let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
-            dy[0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(10.0)
-                    * (obs[0usize] - reference.track[k][0usize]);
-            dy[1usize]
-                += <T as ::mpc_runtime::Scalar>::constant(10.0)
-                    * (obs[1usize] - reference.track[k][1usize]);
-            dy[2usize]
-                += <T as ::mpc_runtime::Scalar>::constant(2.0)
-                    * (obs[2usize] - reference.track[k][2usize]);
-            dy[3usize]
-                += <T as ::mpc_runtime::Scalar>::constant(2.0)
-                    * (obs[3usize] - reference.track[k][3usize]);
+            dy[0usize] += T::constant(10.0) * (obs[0usize] - reference.track[k][0usize]);
+            dy[1usize] += T::constant(10.0) * (obs[1usize] - reference.track[k][1usize]);
+            dy[2usize] += T::constant(2.0) * (obs[2usize] - reference.track[k][2usize]);
+            dy[3usize] += T::constant(2.0) * (obs[3usize] - reference.track[k][3usize]);
             let c: [[T; 4usize]; 4usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                ],
+                [T::constant(1.0), T::constant(0.0), T::constant(0.0), T::constant(0.0)],
+                [T::constant(0.0), T::constant(1.0), T::constant(0.0), T::constant(0.0)],
+                [T::constant(0.0), T::constant(0.0), T::constant(1.0), T::constant(0.0)],
+                [T::constant(0.0), T::constant(0.0), T::constant(0.0), T::constant(1.0)],
             ];
             for o in 0..4usize {
                 for i in 0..4usize {
@@ -4758,10 +1897,7 @@ for BicycleKernels<T> {
                 [self.jac[k][5usize], self.jac[k][6usize]],
                 [self.jac[k][7usize], self.jac[k][8usize]],
                 [self.jac[k][9usize], self.jac[k][10usize]],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.1),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                ],
+                [T::constant(0.1), T::constant(0.0)],
             ];
             let m = k.min(2usize);
             for i in 0..2usize {
@@ -4771,29 +1907,24 @@ for BicycleKernels<T> {
             }
             let a: [[T; 4usize]; 4usize] = [
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    T::constant(1.0),
+                    T::constant(0.0),
                     self.jac[k][0usize],
                     self.jac[k][1usize],
                 ],
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    T::constant(0.0),
+                    T::constant(1.0),
                     self.jac[k][2usize],
                     self.jac[k][3usize],
                 ],
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(1.0),
                     self.jac[k][4usize],
                 ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                ],
+                [T::constant(0.0), T::constant(0.0), T::constant(0.0), T::constant(1.0)],
             ];
             lambda = ::core::array::from_fn(|i| {
                 let mut s = <T as ::mpc_runtime::Real>::ZERO;
@@ -4806,44 +1937,34 @@ for BicycleKernels<T> {
         for j in 0..3usize {
             let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
             grad[j * 2usize + 0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.2)
-                    * (moves[j][0usize] - uref[0usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.2)
-                        * (moves[j][0usize] - previous);
+                += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                    + T::constant(0.2) * (moves[j][0usize] - previous);
             if j > 0 {
                 grad[(j - 1) * 2usize + 0usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.2)
-                        * (moves[j][0usize] - previous);
+                    -= T::constant(0.2) * (moves[j][0usize] - previous);
             }
         }
         for j in 0..3usize {
             let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
             grad[j * 2usize + 1usize]
-                += <T as ::mpc_runtime::Scalar>::constant(1.0)
-                    * (moves[j][1usize] - uref[1usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.2)
-                        * (moves[j][1usize] - previous);
+                += T::constant(1.0) * (moves[j][1usize] - uref[1usize])
+                    + T::constant(0.2) * (moves[j][1usize] - previous);
             if j > 0 {
                 grad[(j - 1) * 2usize + 1usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.2)
-                        * (moves[j][1usize] - previous);
+                    -= T::constant(0.2) * (moves[j][1usize] - previous);
             }
         }
         for j in 0..3usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.1) * d * d;
         }
         for j in 0..3usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.5) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+            cost += T::constant(0.5) * e * e + T::constant(0.1) * d * d;
         }
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -4871,29 +1992,25 @@ for BicycleKernels<T> {
             states[k] = x;
             let obs = Bicycle::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             let e = obs[2usize] - reference.track[k][2usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(1.0) * e * e;
+            cost += T::constant(1.0) * e * e;
             let e = obs[3usize] - reference.track[k][3usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(1.0) * e * e;
+            cost += T::constant(1.0) * e * e;
         }
         for j in 0..3usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.1) * d * d;
         }
         for j in 0..3usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.5) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+            cost += T::constant(0.5) * e * e + T::constant(0.1) * d * d;
         }
         (cost, states)
     }

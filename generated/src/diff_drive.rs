@@ -179,18 +179,13 @@ impl DiffDrive {
         u: &[S; 2usize],
         p: &[S; 0usize],
     ) -> [S; 3usize] {
-        let t2: S = x[2usize];
-        let t3: S = u[0usize];
-        let t4: S = u[1usize];
-        let t6: S = t3 + t4;
-        let t11: S = t6 * <S as ::mpc_runtime::Scalar>::constant(0.025);
-        let t12: S = t4 - t3;
-        let t13: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t12;
-        let t15: S = t13 / <S as ::mpc_runtime::Scalar>::constant(0.3);
-        let t16: S = ::mpc_runtime::Scalar::cos(t2);
-        let t17: S = t11 * t16;
-        let t18: S = ::mpc_runtime::Scalar::sin(t2);
-        let t19: S = t11 * t18;
+        let t2: S = x[2];
+        let t3: S = u[0];
+        let t4: S = u[1];
+        let t11: S = (t3 + t4) * S::constant(0.025);
+        let t15: S = S::constant(0.05) * (t4 - t3) / S::constant(0.3);
+        let t17: S = t11 * ::mpc_runtime::Scalar::cos(t2);
+        let t19: S = t11 * ::mpc_runtime::Scalar::sin(t2);
         [t17, t19, t15]
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
@@ -201,76 +196,42 @@ impl DiffDrive {
         u: &[S; 2usize],
         p: &[S; 0usize],
     ) -> [S; 3usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t3: S = u[0usize];
-        let t4: S = u[1usize];
-        let t6: S = t3 + t4;
-        let t11: S = t6 * <S as ::mpc_runtime::Scalar>::constant(0.025);
-        let t12: S = t4 - t3;
-        let t13: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t12;
-        let t15: S = t13 / <S as ::mpc_runtime::Scalar>::constant(0.3);
-        let t16: S = ::mpc_runtime::Scalar::cos(t2);
-        let t17: S = t11 * t16;
-        let t18: S = ::mpc_runtime::Scalar::sin(t2);
-        let t19: S = t11 * t18;
-        let t24: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t15;
+        let t2: S = x[2];
+        let t3: S = u[0];
+        let t4: S = u[1];
+        let t11: S = (t3 + t4) * S::constant(0.025);
+        let t15: S = S::constant(0.05) * (t4 - t3) / S::constant(0.3);
+        let t24: S = S::constant(0.025) * t15;
         let t25: S = t2 + t24;
-        let t26: S = ::mpc_runtime::Scalar::cos(t25);
-        let t27: S = t11 * t26;
-        let t28: S = ::mpc_runtime::Scalar::sin(t25);
-        let t29: S = t11 * t28;
-        let t38: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t15;
+        let t27: S = t11 * ::mpc_runtime::Scalar::cos(t25);
+        let t29: S = t11 * ::mpc_runtime::Scalar::sin(t25);
+        let t38: S = S::constant(0.05) * t15;
         let t39: S = t2 + t38;
-        let t40: S = ::mpc_runtime::Scalar::cos(t39);
-        let t41: S = t11 * t40;
-        let t42: S = ::mpc_runtime::Scalar::sin(t39);
-        let t43: S = t11 * t42;
-        let t44: S = t27 + t27;
-        let t45: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t44;
-        let t46: S = t17 + t45;
-        let t47: S = t41 + t46;
-        let t49: S = t47 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333);
-        let t50: S = t0 + t49;
-        let t51: S = t29 + t29;
-        let t52: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t51;
-        let t53: S = t19 + t52;
-        let t54: S = t43 + t53;
-        let t55: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t54;
-        let t56: S = t1 + t55;
-        let t57: S = t15 + t15;
-        let t58: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t57;
-        let t59: S = t15 + t58;
-        let t60: S = t15 + t59;
-        let t61: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t60;
+        let t61: S = S::constant(0.008333333333333333)
+            * (t15 + (t15 + S::constant(2.0) * (t15 + t15)));
         let t62: S = t2 + t61;
-        let t63: S = ::mpc_runtime::Scalar::cos(t62);
-        let t64: S = t11 * t63;
-        let t65: S = ::mpc_runtime::Scalar::sin(t62);
-        let t66: S = t11 * t65;
         let t71: S = t24 + t62;
-        let t72: S = ::mpc_runtime::Scalar::cos(t71);
-        let t73: S = t11 * t72;
-        let t74: S = ::mpc_runtime::Scalar::sin(t71);
-        let t75: S = t11 * t74;
+        let t73: S = t11 * ::mpc_runtime::Scalar::cos(t71);
+        let t75: S = t11 * ::mpc_runtime::Scalar::sin(t71);
         let t84: S = t38 + t62;
-        let t85: S = ::mpc_runtime::Scalar::cos(t84);
-        let t86: S = t11 * t85;
-        let t87: S = ::mpc_runtime::Scalar::sin(t84);
-        let t88: S = t11 * t87;
-        let t89: S = t73 + t73;
-        let t90: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t89;
-        let t91: S = t64 + t90;
-        let t92: S = t86 + t91;
-        let t93: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t92;
-        let t94: S = t50 + t93;
-        let t95: S = t75 + t75;
-        let t96: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t95;
-        let t97: S = t66 + t96;
-        let t98: S = t88 + t97;
-        let t99: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t98;
-        let t100: S = t56 + t99;
+        let t94: S = x[0]
+            + (t11 * ::mpc_runtime::Scalar::cos(t39)
+                + (t11 * ::mpc_runtime::Scalar::cos(t2)
+                    + S::constant(2.0) * (t27 + t27)))
+                * S::constant(0.008333333333333333)
+            + S::constant(0.008333333333333333)
+                * (t11 * ::mpc_runtime::Scalar::cos(t84)
+                    + (t11 * ::mpc_runtime::Scalar::cos(t62)
+                        + S::constant(2.0) * (t73 + t73)));
+        let t100: S = x[1]
+            + S::constant(0.008333333333333333)
+                * (t11 * ::mpc_runtime::Scalar::sin(t39)
+                    + (t11 * ::mpc_runtime::Scalar::sin(t2)
+                        + S::constant(2.0) * (t29 + t29)))
+            + S::constant(0.008333333333333333)
+                * (t11 * ::mpc_runtime::Scalar::sin(t84)
+                    + (t11 * ::mpc_runtime::Scalar::sin(t62)
+                        + S::constant(2.0) * (t75 + t75)));
         let t101: S = t61 + t62;
         [t94, t100, t101]
     }
@@ -291,54 +252,30 @@ impl DiffDrive {
         u: &[S; 2usize],
         p: &[S; 0usize],
     ) -> ([S; 3usize], [S; 6usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t3: S = u[0usize];
-        let t4: S = u[1usize];
-        let t6: S = t3 + t4;
-        let t11: S = t6 * <S as ::mpc_runtime::Scalar>::constant(0.025);
-        let t12: S = t4 - t3;
-        let t13: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t12;
-        let t15: S = t13 / <S as ::mpc_runtime::Scalar>::constant(0.3);
+        let t2: S = x[2];
+        let t3: S = u[0];
+        let t4: S = u[1];
+        let t11: S = (t3 + t4) * S::constant(0.025);
+        let t15: S = S::constant(0.05) * (t4 - t3) / S::constant(0.3);
         let t16: S = ::mpc_runtime::Scalar::cos(t2);
-        let t17: S = t11 * t16;
         let t18: S = ::mpc_runtime::Scalar::sin(t2);
-        let t19: S = t11 * t18;
-        let t24: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t15;
+        let t24: S = S::constant(0.025) * t15;
         let t25: S = t2 + t24;
         let t26: S = ::mpc_runtime::Scalar::cos(t25);
         let t27: S = t11 * t26;
         let t28: S = ::mpc_runtime::Scalar::sin(t25);
         let t29: S = t11 * t28;
-        let t38: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t15;
+        let t38: S = S::constant(0.05) * t15;
         let t39: S = t2 + t38;
         let t40: S = ::mpc_runtime::Scalar::cos(t39);
-        let t41: S = t11 * t40;
         let t42: S = ::mpc_runtime::Scalar::sin(t39);
-        let t43: S = t11 * t42;
-        let t44: S = t27 + t27;
-        let t45: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t44;
-        let t46: S = t17 + t45;
-        let t47: S = t41 + t46;
-        let t49: S = t47 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333);
-        let t50: S = t0 + t49;
-        let t51: S = t29 + t29;
-        let t52: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t51;
-        let t53: S = t19 + t52;
-        let t54: S = t43 + t53;
-        let t55: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t54;
-        let t56: S = t1 + t55;
-        let t57: S = t15 + t15;
-        let t58: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t57;
-        let t59: S = t15 + t58;
-        let t60: S = t15 + t59;
-        let t61: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t60;
+        let t49: S = (t11 * t40 + (t11 * t16 + S::constant(2.0) * (t27 + t27)))
+            * S::constant(0.008333333333333333);
+        let t61: S = S::constant(0.008333333333333333)
+            * (t15 + (t15 + S::constant(2.0) * (t15 + t15)));
         let t62: S = t2 + t61;
         let t63: S = ::mpc_runtime::Scalar::cos(t62);
-        let t64: S = t11 * t63;
         let t65: S = ::mpc_runtime::Scalar::sin(t62);
-        let t66: S = t11 * t65;
         let t71: S = t24 + t62;
         let t72: S = ::mpc_runtime::Scalar::cos(t71);
         let t73: S = t11 * t72;
@@ -346,186 +283,76 @@ impl DiffDrive {
         let t75: S = t11 * t74;
         let t84: S = t38 + t62;
         let t85: S = ::mpc_runtime::Scalar::cos(t84);
-        let t86: S = t11 * t85;
         let t87: S = ::mpc_runtime::Scalar::sin(t84);
-        let t88: S = t11 * t87;
-        let t89: S = t73 + t73;
-        let t90: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t89;
-        let t91: S = t64 + t90;
-        let t92: S = t86 + t91;
-        let t93: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t92;
-        let t94: S = t50 + t93;
-        let t95: S = t75 + t75;
-        let t96: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t95;
-        let t97: S = t66 + t96;
-        let t98: S = t88 + t97;
-        let t99: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t98;
-        let t100: S = t56 + t99;
+        let t93: S = S::constant(0.008333333333333333)
+            * (t11 * t85 + (t11 * t63 + S::constant(2.0) * (t73 + t73)));
+        let t94: S = x[0] + t49 + t93;
+        let t100: S = x[1]
+            + S::constant(0.008333333333333333)
+                * (t11 * t42 + (t11 * t18 + S::constant(2.0) * (t29 + t29)))
+            + S::constant(0.008333333333333333)
+                * (t11 * t87 + (t11 * t65 + S::constant(2.0) * (t75 + t75)));
         let t101: S = t61 + t62;
-        let t104: S = -t18;
-        let t105: S = t11 * t104;
         let t107: S = -t28;
         let t108: S = t11 * t107;
         let t111: S = -t42;
-        let t112: S = t11 * t111;
-        let t113: S = t108 + t108;
-        let t114: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t113;
-        let t115: S = t105 + t114;
-        let t116: S = t112 + t115;
-        let t117: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t116;
         let t118: S = -t65;
-        let t119: S = t11 * t118;
         let t123: S = -t74;
         let t124: S = t11 * t123;
         let t131: S = -t87;
-        let t132: S = t11 * t131;
-        let t133: S = t124 + t124;
-        let t134: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t133;
-        let t135: S = t119 + t134;
-        let t136: S = t132 + t135;
-        let t137: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t136;
-        let t138: S = t117 + t137;
+        let t138: S = S::constant(0.008333333333333333)
+            * (t11 * t111 + (t11 * -t18 + S::constant(2.0) * (t108 + t108)))
+            + S::constant(0.008333333333333333)
+                * (t11 * t131 + (t11 * t118 + S::constant(2.0) * (t124 + t124)));
         let t139: S = t49 + t93;
-        let t143: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t16;
-        let t144: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t18;
-        let t149: S = t107
-            * <S as ::mpc_runtime::Scalar>::constant(-0.0041666666666666675);
-        let t150: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t26;
-        let t151: S = t11 * t149;
-        let t152: S = t150 + t151;
-        let t153: S = t26
-            * <S as ::mpc_runtime::Scalar>::constant(-0.0041666666666666675);
-        let t154: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t28;
-        let t155: S = t11 * t153;
-        let t156: S = t154 + t155;
-        let t162: S = t111
-            * <S as ::mpc_runtime::Scalar>::constant(-0.008333333333333335);
-        let t163: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t40;
-        let t164: S = t11 * t162;
-        let t165: S = t163 + t164;
-        let t166: S = t40
-            * <S as ::mpc_runtime::Scalar>::constant(-0.008333333333333335);
-        let t167: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t42;
-        let t168: S = t11 * t166;
-        let t169: S = t167 + t168;
-        let t170: S = t152 + t152;
-        let t171: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t170;
-        let t172: S = t143 + t171;
-        let t173: S = t165 + t172;
-        let t174: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t173;
-        let t175: S = t156 + t156;
-        let t176: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t175;
-        let t177: S = t144 + t176;
-        let t178: S = t169 + t177;
-        let t179: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t178;
-        let t184: S = t118
-            * <S as ::mpc_runtime::Scalar>::constant(-0.008333333333333335);
-        let t185: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t63;
-        let t186: S = t11 * t184;
-        let t187: S = t185 + t186;
-        let t188: S = t63
-            * <S as ::mpc_runtime::Scalar>::constant(-0.008333333333333335);
-        let t189: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t65;
-        let t190: S = t11 * t188;
-        let t191: S = t189 + t190;
-        let t197: S = t123
-            * <S as ::mpc_runtime::Scalar>::constant(-0.012500000000000002);
-        let t198: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t72;
-        let t199: S = t11 * t197;
-        let t200: S = t198 + t199;
-        let t201: S = t72
-            * <S as ::mpc_runtime::Scalar>::constant(-0.012500000000000002);
-        let t202: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t74;
-        let t203: S = t11 * t201;
-        let t204: S = t202 + t203;
-        let t214: S = t131
-            * <S as ::mpc_runtime::Scalar>::constant(-0.01666666666666667);
-        let t215: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t85;
-        let t216: S = t11 * t214;
-        let t217: S = t215 + t216;
-        let t218: S = t85 * <S as ::mpc_runtime::Scalar>::constant(-0.01666666666666667);
-        let t219: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t87;
-        let t220: S = t11 * t218;
-        let t221: S = t219 + t220;
-        let t222: S = t200 + t200;
-        let t223: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t222;
-        let t224: S = t187 + t223;
-        let t225: S = t217 + t224;
-        let t226: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t225;
-        let t227: S = t174 + t226;
-        let t228: S = t204 + t204;
-        let t229: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t228;
-        let t230: S = t191 + t229;
-        let t231: S = t221 + t230;
-        let t232: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t231;
-        let t233: S = t179 + t232;
-        let t236: S = t107
-            * <S as ::mpc_runtime::Scalar>::constant(0.0041666666666666675);
-        let t237: S = t11 * t236;
-        let t238: S = t150 + t237;
-        let t239: S = t26
-            * <S as ::mpc_runtime::Scalar>::constant(0.0041666666666666675);
-        let t240: S = t11 * t239;
-        let t241: S = t154 + t240;
-        let t247: S = t111
-            * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333335);
-        let t248: S = t11 * t247;
-        let t249: S = t163 + t248;
-        let t250: S = t40 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333335);
-        let t251: S = t11 * t250;
-        let t252: S = t167 + t251;
-        let t253: S = t238 + t238;
-        let t254: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t253;
-        let t255: S = t143 + t254;
-        let t256: S = t249 + t255;
-        let t257: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t256;
-        let t258: S = t241 + t241;
-        let t259: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t258;
-        let t260: S = t144 + t259;
-        let t261: S = t252 + t260;
-        let t262: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t261;
-        let t267: S = t118
-            * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333335);
-        let t268: S = t11 * t267;
-        let t269: S = t185 + t268;
-        let t270: S = t63 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333335);
-        let t271: S = t11 * t270;
-        let t272: S = t189 + t271;
-        let t278: S = t123
-            * <S as ::mpc_runtime::Scalar>::constant(0.012500000000000002);
-        let t279: S = t11 * t278;
-        let t280: S = t198 + t279;
-        let t281: S = t72 * <S as ::mpc_runtime::Scalar>::constant(0.012500000000000002);
-        let t282: S = t11 * t281;
-        let t283: S = t202 + t282;
-        let t293: S = t131 * <S as ::mpc_runtime::Scalar>::constant(0.01666666666666667);
-        let t294: S = t11 * t293;
-        let t295: S = t215 + t294;
-        let t296: S = t85 * <S as ::mpc_runtime::Scalar>::constant(0.01666666666666667);
-        let t297: S = t11 * t296;
-        let t298: S = t219 + t297;
-        let t299: S = t280 + t280;
-        let t300: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t299;
-        let t301: S = t269 + t300;
-        let t302: S = t295 + t301;
-        let t303: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t302;
-        let t304: S = t257 + t303;
-        let t305: S = t283 + t283;
-        let t306: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t305;
-        let t307: S = t272 + t306;
-        let t308: S = t298 + t307;
-        let t309: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t308;
-        let t310: S = t262 + t309;
+        let t143: S = S::constant(0.025) * t16;
+        let t144: S = S::constant(0.025) * t18;
+        let t150: S = S::constant(0.025) * t26;
+        let t152: S = t150 + t11 * (t107 * S::constant(-0.0041666666666666675));
+        let t154: S = S::constant(0.025) * t28;
+        let t156: S = t154 + t11 * (t26 * S::constant(-0.0041666666666666675));
+        let t163: S = S::constant(0.025) * t40;
+        let t167: S = S::constant(0.025) * t42;
+        let t185: S = S::constant(0.025) * t63;
+        let t189: S = S::constant(0.025) * t65;
+        let t198: S = S::constant(0.025) * t72;
+        let t200: S = t198 + t11 * (t123 * S::constant(-0.012500000000000002));
+        let t202: S = S::constant(0.025) * t74;
+        let t204: S = t202 + t11 * (t72 * S::constant(-0.012500000000000002));
+        let t215: S = S::constant(0.025) * t85;
+        let t219: S = S::constant(0.025) * t87;
+        let t227: S = S::constant(0.008333333333333333)
+            * (t163 + t11 * (t111 * S::constant(-0.008333333333333335))
+                + (t143 + S::constant(2.0) * (t152 + t152)))
+            + S::constant(0.008333333333333333)
+                * (t215 + t11 * (t131 * S::constant(-0.01666666666666667))
+                    + (t185 + t11 * (t118 * S::constant(-0.008333333333333335))
+                        + S::constant(2.0) * (t200 + t200)));
+        let t233: S = S::constant(0.008333333333333333)
+            * (t167 + t11 * (t40 * S::constant(-0.008333333333333335))
+                + (t144 + S::constant(2.0) * (t156 + t156)))
+            + S::constant(0.008333333333333333)
+                * (t219 + t11 * (t85 * S::constant(-0.01666666666666667))
+                    + (t189 + t11 * (t63 * S::constant(-0.008333333333333335))
+                        + S::constant(2.0) * (t204 + t204)));
+        let t238: S = t150 + t11 * (t107 * S::constant(0.0041666666666666675));
+        let t241: S = t154 + t11 * (t26 * S::constant(0.0041666666666666675));
+        let t280: S = t198 + t11 * (t123 * S::constant(0.012500000000000002));
+        let t283: S = t202 + t11 * (t72 * S::constant(0.012500000000000002));
+        let t304: S = S::constant(0.008333333333333333)
+            * (t163 + t11 * (t111 * S::constant(0.008333333333333335))
+                + (t143 + S::constant(2.0) * (t238 + t238)))
+            + S::constant(0.008333333333333333)
+                * (t215 + t11 * (t131 * S::constant(0.01666666666666667))
+                    + (t185 + t11 * (t118 * S::constant(0.008333333333333335))
+                        + S::constant(2.0) * (t280 + t280)));
+        let t310: S = S::constant(0.008333333333333333)
+            * (t167 + t11 * (t40 * S::constant(0.008333333333333335))
+                + (t144 + S::constant(2.0) * (t241 + t241)))
+            + S::constant(0.008333333333333333)
+                * (t219 + t11 * (t85 * S::constant(0.01666666666666667))
+                    + (t189 + t11 * (t63 * S::constant(0.008333333333333335))
+                        + S::constant(2.0) * (t283 + t283)));
         ([t94, t100, t101], [t138, t139, t227, t304, t233, t310])
     }
     ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
@@ -535,9 +362,9 @@ impl DiffDrive {
         x: &[S; 3usize],
         p: &[S; 0usize],
     ) -> ([S; 3usize], [S; 0usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
+        let t0: S = x[0];
+        let t1: S = x[1];
+        let t2: S = x[2];
         ([t0, t1, t2], [])
     }
     /// The observed quantities alone (what the objective needs).
@@ -547,9 +374,9 @@ impl DiffDrive {
         x: &[S; 3usize],
         p: &[S; 0usize],
     ) -> [S; 3usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
+        let t0: S = x[0];
+        let t1: S = x[1];
+        let t2: S = x[2];
         [t0, t1, t2]
     }
 }
@@ -718,16 +545,16 @@ for DiffDriveKernels<T> {
             finite_model = finite_model & finite(&next) & finite(&obs)
                 & finite(&obs_jac);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             if k == 19usize {
                 let e = obs[0usize] - reference.track[k][0usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(50.0) * e * e;
+                cost += T::constant(50.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(50.0) * e * e;
+                cost += T::constant(50.0) * e * e;
                 let e = obs[2usize] - reference.track[k][2usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(2.0) * e * e;
+                cost += T::constant(2.0) * e * e;
             }
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
@@ -737,17 +564,13 @@ for DiffDriveKernels<T> {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.001) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.01) * d * d;
+            cost += T::constant(0.001) * e * e + T::constant(0.01) * d * d;
         }
         for j in 0..3usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.001) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.01) * d * d;
+            cost += T::constant(0.001) * e * e + T::constant(0.01) * d * d;
         }
         if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -764,3303 +587,1025 @@ for DiffDriveKernels<T> {
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         {
-            let c0: T = moves[0usize][0usize];
-            let c1: T = moves[0usize][1usize];
-            let c2: T = moves[1usize][0usize];
-            let c3: T = moves[1usize][1usize];
-            let c4: T = moves[2usize][0usize];
-            let c5: T = moves[2usize][1usize];
-            let c6: T = uref[0usize];
-            let c7: T = uref[1usize];
-            let c8: T = uprev[0usize];
-            let c9: T = uprev[1usize];
-            let c13: T = c6 * <T as ::mpc_runtime::Scalar>::constant(-0.002);
-            let c15: T = c8 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
-            let c16: T = c13 + c15;
-            let c17: T = c7 * <T as ::mpc_runtime::Scalar>::constant(-0.002);
-            let c18: T = c9 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
-            let c19: T = c17 + c18;
-            let c21: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.041999999999999996);
-            let c22: T = c16 + c21;
-            let c23: T = c2 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
-            let c24: T = c22 + c23;
-            let c25: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.041999999999999996);
-            let c26: T = c19 + c25;
-            let c27: T = c3 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
-            let c28: T = c26 + c27;
-            let c29: T = c0 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
-            let c30: T = c13 + c29;
-            let c31: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.041999999999999996);
-            let c32: T = c30 + c31;
-            let c33: T = c4 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
-            let c34: T = c32 + c33;
-            let c35: T = c1 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
-            let c36: T = c17 + c35;
-            let c37: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.041999999999999996);
-            let c38: T = c36 + c37;
-            let c39: T = c5 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
-            let c40: T = c38 + c39;
-            let c41: T = c13 + c23;
-            let c42: T = c4 * <T as ::mpc_runtime::Scalar>::constant(0.022);
-            let c43: T = c41 + c42;
-            let c44: T = c17 + c27;
-            let c45: T = c5 * <T as ::mpc_runtime::Scalar>::constant(0.022);
-            let c46: T = c44 + c45;
-            let c50: T = self.jac[0usize][2usize];
-            let c51: T = self.jac[0usize][3usize];
-            let c52: T = self.jac[0usize][4usize];
-            let c53: T = self.jac[0usize][5usize];
-            let c56: T = self.obs[0usize][0usize];
-            let c57: T = self.obs[0usize][1usize];
-            let c59: T = reference.track[0usize][0usize];
-            let c60: T = reference.track[0usize][1usize];
-            let c74: T = c56 - c59;
-            let c76: T = c50 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-            let c77: T = c74 * c76;
-            let c78: T = c24 + c77;
-            let c79: T = c50 * c76;
-            let c80: T = <T as ::mpc_runtime::Scalar>::constant(0.041999999999999996)
-                + c79;
-            let c81: T = c51 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-            let c82: T = c74 * c81;
-            let c83: T = c28 + c82;
-            let c84: T = c50 * c81;
-            let c85: T = c51 * c81;
-            let c86: T = <T as ::mpc_runtime::Scalar>::constant(0.041999999999999996)
-                + c85;
-            let c87: T = c57 - c60;
-            let c88: T = c52 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-            let c89: T = c87 * c88;
-            let c90: T = c78 + c89;
-            let c91: T = c52 * c88;
-            let c92: T = c80 + c91;
-            let c93: T = c53 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-            let c94: T = c87 * c93;
-            let c95: T = c83 + c94;
-            let c96: T = c52 * c93;
-            let c97: T = c84 + c96;
-            let c98: T = c53 * c93;
-            let c99: T = c86 + c98;
-            let c100: T = self.jac[1usize][0usize];
-            let c101: T = self.jac[1usize][1usize];
-            let c102: T = self.jac[1usize][2usize];
-            let c103: T = self.jac[1usize][3usize];
-            let c104: T = self.jac[1usize][4usize];
-            let c105: T = self.jac[1usize][5usize];
-            let c106: T = self.obs[1usize][0usize];
-            let c107: T = self.obs[1usize][1usize];
-            let c109: T = reference.track[1usize][0usize];
-            let c110: T = reference.track[1usize][1usize];
-            let c112: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c100;
-            let c113: T = c50 + c112;
-            let c114: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c100;
-            let c115: T = c51 + c114;
-            let c116: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c101;
-            let c117: T = c52 + c116;
-            let c118: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c101;
-            let c119: T = c53 + c118;
-            let c142: T = c106 - c109;
-            let c143: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c113;
-            let c144: T = c142 * c143;
-            let c145: T = c90 + c144;
-            let c146: T = c113 * c143;
-            let c147: T = c92 + c146;
-            let c148: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c115;
-            let c149: T = c142 * c148;
-            let c150: T = c95 + c149;
-            let c151: T = c113 * c148;
-            let c152: T = c97 + c151;
-            let c153: T = c115 * c148;
-            let c154: T = c99 + c153;
-            let c155: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c102;
-            let c156: T = c142 * c155;
-            let c157: T = c34 + c156;
-            let c158: T = c113 * c155;
-            let c159: T = <T as ::mpc_runtime::Scalar>::constant(-0.02) + c158;
-            let c160: T = c115 * c155;
-            let c161: T = c102 * c155;
-            let c162: T = <T as ::mpc_runtime::Scalar>::constant(0.041999999999999996)
-                + c161;
-            let c163: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c103;
-            let c164: T = c142 * c163;
-            let c165: T = c40 + c164;
-            let c166: T = c113 * c163;
-            let c167: T = c115 * c163;
-            let c168: T = <T as ::mpc_runtime::Scalar>::constant(-0.02) + c167;
-            let c169: T = c102 * c163;
-            let c170: T = c103 * c163;
-            let c171: T = <T as ::mpc_runtime::Scalar>::constant(0.041999999999999996)
-                + c170;
-            let c172: T = c107 - c110;
-            let c173: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c117;
-            let c174: T = c172 * c173;
-            let c175: T = c145 + c174;
-            let c176: T = c117 * c173;
-            let c177: T = c147 + c176;
-            let c178: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c119;
-            let c179: T = c172 * c178;
-            let c180: T = c150 + c179;
-            let c181: T = c117 * c178;
-            let c182: T = c152 + c181;
-            let c183: T = c119 * c178;
-            let c184: T = c154 + c183;
-            let c185: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c104;
-            let c186: T = c172 * c185;
-            let c187: T = c157 + c186;
-            let c188: T = c117 * c185;
-            let c189: T = c159 + c188;
-            let c190: T = c119 * c185;
-            let c191: T = c160 + c190;
-            let c192: T = c104 * c185;
-            let c193: T = c162 + c192;
-            let c194: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c105;
-            let c195: T = c172 * c194;
-            let c196: T = c165 + c195;
-            let c197: T = c117 * c194;
-            let c198: T = c166 + c197;
-            let c199: T = c119 * c194;
-            let c200: T = c168 + c199;
-            let c201: T = c104 * c194;
-            let c202: T = c169 + c201;
-            let c203: T = c105 * c194;
-            let c204: T = c171 + c203;
-            let c205: T = self.jac[2usize][0usize];
-            let c206: T = self.jac[2usize][1usize];
-            let c207: T = self.jac[2usize][2usize];
-            let c208: T = self.jac[2usize][3usize];
-            let c209: T = self.jac[2usize][4usize];
-            let c210: T = self.jac[2usize][5usize];
-            let c211: T = self.obs[2usize][0usize];
-            let c212: T = self.obs[2usize][1usize];
-            let c214: T = reference.track[2usize][0usize];
-            let c215: T = reference.track[2usize][1usize];
-            let c217: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c205;
+            let c0: T = moves[0][0];
+            let c1: T = moves[0][1];
+            let c2: T = moves[1][0];
+            let c3: T = moves[1][1];
+            let c4: T = moves[2][0];
+            let c5: T = moves[2][1];
+            let c13: T = uref[0] * T::constant(-0.002);
+            let c17: T = uref[1] * T::constant(-0.002);
+            let c23: T = c2 * T::constant(-0.02);
+            let c27: T = c3 * T::constant(-0.02);
+            let c50: T = self.jac[0][2];
+            let c51: T = self.jac[0][3];
+            let c52: T = self.jac[0][4];
+            let c53: T = self.jac[0][5];
+            let c74: T = self.obs[0][0] - reference.track[0][0];
+            let c76: T = c50 * T::constant(20.0);
+            let c81: T = c51 * T::constant(20.0);
+            let c87: T = self.obs[0][1] - reference.track[0][1];
+            let c88: T = c52 * T::constant(20.0);
+            let c93: T = c53 * T::constant(20.0);
+            let c100: T = self.jac[1][0];
+            let c101: T = self.jac[1][1];
+            let c102: T = self.jac[1][2];
+            let c103: T = self.jac[1][3];
+            let c104: T = self.jac[1][4];
+            let c105: T = self.jac[1][5];
+            let c113: T = c50 + T::constant(-0.01666666666666667) * c100;
+            let c115: T = c51 + T::constant(0.01666666666666667) * c100;
+            let c117: T = c52 + T::constant(-0.01666666666666667) * c101;
+            let c119: T = c53 + T::constant(0.01666666666666667) * c101;
+            let c142: T = self.obs[1][0] - reference.track[1][0];
+            let c143: T = T::constant(20.0) * c113;
+            let c148: T = T::constant(20.0) * c115;
+            let c155: T = T::constant(20.0) * c102;
+            let c163: T = T::constant(20.0) * c103;
+            let c172: T = self.obs[1][1] - reference.track[1][1];
+            let c173: T = T::constant(20.0) * c117;
+            let c178: T = T::constant(20.0) * c119;
+            let c185: T = T::constant(20.0) * c104;
+            let c194: T = T::constant(20.0) * c105;
+            let c205: T = self.jac[2][0];
+            let c206: T = self.jac[2][1];
+            let c207: T = self.jac[2][2];
+            let c208: T = self.jac[2][3];
+            let c209: T = self.jac[2][4];
+            let c210: T = self.jac[2][5];
+            let c217: T = T::constant(-0.01666666666666667) * c205;
             let c218: T = c113 + c217;
-            let c219: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c205;
+            let c219: T = T::constant(0.01666666666666667) * c205;
             let c220: T = c115 + c219;
             let c221: T = c102 + c217;
             let c222: T = c103 + c219;
-            let c223: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c206;
+            let c223: T = T::constant(-0.01666666666666667) * c206;
             let c224: T = c117 + c223;
-            let c225: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c206;
+            let c225: T = T::constant(0.01666666666666667) * c206;
             let c226: T = c119 + c225;
             let c227: T = c104 + c223;
             let c228: T = c105 + c225;
-            let c261: T = c211 - c214;
-            let c262: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c218;
-            let c263: T = c261 * c262;
-            let c264: T = c175 + c263;
-            let c265: T = c218 * c262;
-            let c266: T = c177 + c265;
-            let c267: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c220;
-            let c268: T = c261 * c267;
-            let c269: T = c180 + c268;
-            let c270: T = c218 * c267;
-            let c271: T = c182 + c270;
-            let c272: T = c220 * c267;
-            let c273: T = c184 + c272;
-            let c274: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c221;
-            let c275: T = c261 * c274;
-            let c276: T = c187 + c275;
-            let c277: T = c218 * c274;
-            let c278: T = c189 + c277;
-            let c279: T = c220 * c274;
-            let c280: T = c191 + c279;
-            let c281: T = c221 * c274;
-            let c282: T = c193 + c281;
-            let c283: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c222;
-            let c284: T = c261 * c283;
-            let c285: T = c196 + c284;
-            let c286: T = c218 * c283;
-            let c287: T = c198 + c286;
-            let c288: T = c220 * c283;
-            let c289: T = c200 + c288;
-            let c290: T = c221 * c283;
-            let c291: T = c202 + c290;
-            let c292: T = c222 * c283;
-            let c293: T = c204 + c292;
-            let c294: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c207;
-            let c295: T = c261 * c294;
-            let c296: T = c43 + c295;
-            let c297: T = c218 * c294;
-            let c298: T = c220 * c294;
-            let c299: T = c221 * c294;
-            let c300: T = <T as ::mpc_runtime::Scalar>::constant(-0.02) + c299;
-            let c301: T = c222 * c294;
-            let c302: T = c207 * c294;
-            let c303: T = <T as ::mpc_runtime::Scalar>::constant(0.022) + c302;
-            let c304: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c208;
-            let c305: T = c261 * c304;
-            let c306: T = c46 + c305;
-            let c307: T = c218 * c304;
-            let c308: T = c220 * c304;
-            let c309: T = c221 * c304;
-            let c310: T = c222 * c304;
-            let c311: T = <T as ::mpc_runtime::Scalar>::constant(-0.02) + c310;
-            let c312: T = c207 * c304;
-            let c313: T = c208 * c304;
-            let c314: T = <T as ::mpc_runtime::Scalar>::constant(0.022) + c313;
-            let c315: T = c212 - c215;
-            let c316: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c224;
-            let c317: T = c315 * c316;
-            let c318: T = c264 + c317;
-            let c319: T = c224 * c316;
-            let c320: T = c266 + c319;
-            let c321: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c226;
-            let c322: T = c315 * c321;
-            let c323: T = c269 + c322;
-            let c324: T = c224 * c321;
-            let c325: T = c271 + c324;
-            let c326: T = c226 * c321;
-            let c327: T = c273 + c326;
-            let c328: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c227;
-            let c329: T = c315 * c328;
-            let c330: T = c276 + c329;
-            let c331: T = c224 * c328;
-            let c332: T = c278 + c331;
-            let c333: T = c226 * c328;
-            let c334: T = c280 + c333;
-            let c335: T = c227 * c328;
-            let c336: T = c282 + c335;
-            let c337: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c228;
-            let c338: T = c315 * c337;
-            let c339: T = c285 + c338;
-            let c340: T = c224 * c337;
-            let c341: T = c287 + c340;
-            let c342: T = c226 * c337;
-            let c343: T = c289 + c342;
-            let c344: T = c227 * c337;
-            let c345: T = c291 + c344;
-            let c346: T = c228 * c337;
-            let c347: T = c293 + c346;
-            let c348: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c209;
-            let c349: T = c315 * c348;
-            let c350: T = c296 + c349;
-            let c351: T = c224 * c348;
-            let c352: T = c297 + c351;
-            let c353: T = c226 * c348;
-            let c354: T = c298 + c353;
-            let c355: T = c227 * c348;
-            let c356: T = c300 + c355;
-            let c357: T = c228 * c348;
-            let c358: T = c301 + c357;
-            let c359: T = c209 * c348;
-            let c360: T = c303 + c359;
-            let c361: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c210;
-            let c362: T = c315 * c361;
-            let c363: T = c306 + c362;
-            let c364: T = c224 * c361;
-            let c365: T = c307 + c364;
-            let c366: T = c226 * c361;
-            let c367: T = c308 + c366;
-            let c368: T = c227 * c361;
-            let c369: T = c309 + c368;
-            let c370: T = c228 * c361;
-            let c371: T = c311 + c370;
-            let c372: T = c209 * c361;
-            let c373: T = c312 + c372;
-            let c374: T = c210 * c361;
-            let c375: T = c314 + c374;
-            let c376: T = self.jac[3usize][0usize];
-            let c377: T = self.jac[3usize][1usize];
-            let c378: T = self.jac[3usize][2usize];
-            let c379: T = self.jac[3usize][3usize];
-            let c380: T = self.jac[3usize][4usize];
-            let c381: T = self.jac[3usize][5usize];
-            let c382: T = self.obs[3usize][0usize];
-            let c383: T = self.obs[3usize][1usize];
-            let c385: T = reference.track[3usize][0usize];
-            let c386: T = reference.track[3usize][1usize];
-            let c388: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c376;
+            let c261: T = self.obs[2][0] - reference.track[2][0];
+            let c262: T = T::constant(20.0) * c218;
+            let c267: T = T::constant(20.0) * c220;
+            let c274: T = T::constant(20.0) * c221;
+            let c283: T = T::constant(20.0) * c222;
+            let c294: T = T::constant(20.0) * c207;
+            let c304: T = T::constant(20.0) * c208;
+            let c315: T = self.obs[2][1] - reference.track[2][1];
+            let c316: T = T::constant(20.0) * c224;
+            let c321: T = T::constant(20.0) * c226;
+            let c328: T = T::constant(20.0) * c227;
+            let c337: T = T::constant(20.0) * c228;
+            let c348: T = T::constant(20.0) * c209;
+            let c361: T = T::constant(20.0) * c210;
+            let c376: T = self.jac[3][0];
+            let c377: T = self.jac[3][1];
+            let c388: T = T::constant(-0.01666666666666667) * c376;
             let c389: T = c218 + c388;
-            let c390: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c376;
+            let c390: T = T::constant(0.01666666666666667) * c376;
             let c391: T = c220 + c390;
             let c392: T = c221 + c388;
             let c393: T = c222 + c390;
-            let c394: T = c207 + c388;
-            let c395: T = c378 + c394;
-            let c396: T = c208 + c390;
-            let c397: T = c379 + c396;
-            let c398: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c377;
+            let c395: T = self.jac[3][2] + (c207 + c388);
+            let c397: T = self.jac[3][3] + (c208 + c390);
+            let c398: T = T::constant(-0.01666666666666667) * c377;
             let c399: T = c224 + c398;
-            let c400: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c377;
+            let c400: T = T::constant(0.01666666666666667) * c377;
             let c401: T = c226 + c400;
             let c402: T = c227 + c398;
             let c403: T = c228 + c400;
-            let c404: T = c209 + c398;
-            let c405: T = c380 + c404;
-            let c406: T = c210 + c400;
-            let c407: T = c381 + c406;
-            let c442: T = c382 - c385;
-            let c443: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c389;
-            let c444: T = c442 * c443;
-            let c445: T = c318 + c444;
-            let c446: T = c389 * c443;
-            let c447: T = c320 + c446;
-            let c448: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c391;
-            let c449: T = c442 * c448;
-            let c450: T = c323 + c449;
-            let c451: T = c389 * c448;
-            let c452: T = c325 + c451;
-            let c453: T = c391 * c448;
-            let c454: T = c327 + c453;
-            let c455: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c392;
-            let c456: T = c442 * c455;
-            let c457: T = c330 + c456;
-            let c458: T = c389 * c455;
-            let c459: T = c332 + c458;
-            let c460: T = c391 * c455;
-            let c461: T = c334 + c460;
-            let c462: T = c392 * c455;
-            let c463: T = c336 + c462;
-            let c464: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c393;
-            let c465: T = c442 * c464;
-            let c466: T = c339 + c465;
-            let c467: T = c389 * c464;
-            let c468: T = c341 + c467;
-            let c469: T = c391 * c464;
-            let c470: T = c343 + c469;
-            let c471: T = c392 * c464;
-            let c472: T = c345 + c471;
-            let c473: T = c393 * c464;
-            let c474: T = c347 + c473;
-            let c475: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c395;
-            let c476: T = c442 * c475;
-            let c477: T = c350 + c476;
-            let c478: T = c389 * c475;
-            let c479: T = c352 + c478;
-            let c480: T = c391 * c475;
-            let c481: T = c354 + c480;
-            let c482: T = c392 * c475;
-            let c483: T = c356 + c482;
-            let c484: T = c393 * c475;
-            let c485: T = c358 + c484;
-            let c486: T = c395 * c475;
-            let c487: T = c360 + c486;
-            let c488: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c397;
-            let c489: T = c442 * c488;
-            let c490: T = c363 + c489;
-            let c491: T = c389 * c488;
-            let c492: T = c365 + c491;
-            let c493: T = c391 * c488;
-            let c494: T = c367 + c493;
-            let c495: T = c392 * c488;
-            let c496: T = c369 + c495;
-            let c497: T = c393 * c488;
-            let c498: T = c371 + c497;
-            let c499: T = c395 * c488;
-            let c500: T = c373 + c499;
-            let c501: T = c397 * c488;
-            let c502: T = c375 + c501;
-            let c503: T = c383 - c386;
-            let c504: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c399;
-            let c505: T = c503 * c504;
-            let c506: T = c445 + c505;
-            let c507: T = c399 * c504;
-            let c508: T = c447 + c507;
-            let c509: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c401;
-            let c510: T = c503 * c509;
-            let c511: T = c450 + c510;
-            let c512: T = c399 * c509;
-            let c513: T = c452 + c512;
-            let c514: T = c401 * c509;
-            let c515: T = c454 + c514;
-            let c516: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c402;
-            let c517: T = c503 * c516;
-            let c518: T = c457 + c517;
-            let c519: T = c399 * c516;
-            let c520: T = c459 + c519;
-            let c521: T = c401 * c516;
-            let c522: T = c461 + c521;
-            let c523: T = c402 * c516;
-            let c524: T = c463 + c523;
-            let c525: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c403;
-            let c526: T = c503 * c525;
-            let c527: T = c466 + c526;
-            let c528: T = c399 * c525;
-            let c529: T = c468 + c528;
-            let c530: T = c401 * c525;
-            let c531: T = c470 + c530;
-            let c532: T = c402 * c525;
-            let c533: T = c472 + c532;
-            let c534: T = c403 * c525;
-            let c535: T = c474 + c534;
-            let c536: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c405;
-            let c537: T = c503 * c536;
-            let c538: T = c477 + c537;
-            let c539: T = c399 * c536;
-            let c540: T = c479 + c539;
-            let c541: T = c401 * c536;
-            let c542: T = c481 + c541;
-            let c543: T = c402 * c536;
-            let c544: T = c483 + c543;
-            let c545: T = c403 * c536;
-            let c546: T = c485 + c545;
-            let c547: T = c405 * c536;
-            let c548: T = c487 + c547;
-            let c549: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c407;
-            let c550: T = c503 * c549;
-            let c551: T = c490 + c550;
-            let c552: T = c399 * c549;
-            let c553: T = c492 + c552;
-            let c554: T = c401 * c549;
-            let c555: T = c494 + c554;
-            let c556: T = c402 * c549;
-            let c557: T = c496 + c556;
-            let c558: T = c403 * c549;
-            let c559: T = c498 + c558;
-            let c560: T = c405 * c549;
-            let c561: T = c500 + c560;
-            let c562: T = c407 * c549;
-            let c563: T = c502 + c562;
-            let c564: T = self.jac[4usize][0usize];
-            let c565: T = self.jac[4usize][1usize];
-            let c566: T = self.jac[4usize][2usize];
-            let c567: T = self.jac[4usize][3usize];
-            let c568: T = self.jac[4usize][4usize];
-            let c569: T = self.jac[4usize][5usize];
-            let c570: T = self.obs[4usize][0usize];
-            let c571: T = self.obs[4usize][1usize];
-            let c573: T = reference.track[4usize][0usize];
-            let c574: T = reference.track[4usize][1usize];
-            let c576: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c564;
+            let c405: T = self.jac[3][4] + (c209 + c398);
+            let c407: T = self.jac[3][5] + (c210 + c400);
+            let c442: T = self.obs[3][0] - reference.track[3][0];
+            let c443: T = T::constant(20.0) * c389;
+            let c448: T = T::constant(20.0) * c391;
+            let c455: T = T::constant(20.0) * c392;
+            let c464: T = T::constant(20.0) * c393;
+            let c475: T = T::constant(20.0) * c395;
+            let c488: T = T::constant(20.0) * c397;
+            let c503: T = self.obs[3][1] - reference.track[3][1];
+            let c504: T = T::constant(20.0) * c399;
+            let c509: T = T::constant(20.0) * c401;
+            let c516: T = T::constant(20.0) * c402;
+            let c525: T = T::constant(20.0) * c403;
+            let c536: T = T::constant(20.0) * c405;
+            let c549: T = T::constant(20.0) * c407;
+            let c564: T = self.jac[4][0];
+            let c565: T = self.jac[4][1];
+            let c576: T = T::constant(-0.01666666666666667) * c564;
             let c577: T = c389 + c576;
-            let c578: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c564;
+            let c578: T = T::constant(0.01666666666666667) * c564;
             let c579: T = c391 + c578;
             let c580: T = c392 + c576;
             let c581: T = c393 + c578;
-            let c582: T = <T as ::mpc_runtime::Scalar>::constant(-0.03333333333333334)
-                * c564;
-            let c583: T = c395 + c582;
-            let c584: T = c566 + c583;
-            let c585: T = <T as ::mpc_runtime::Scalar>::constant(0.03333333333333334)
-                * c564;
-            let c586: T = c397 + c585;
-            let c587: T = c567 + c586;
-            let c588: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c565;
+            let c584: T = self.jac[4][2]
+                + (c395 + T::constant(-0.03333333333333334) * c564);
+            let c587: T = self.jac[4][3]
+                + (c397 + T::constant(0.03333333333333334) * c564);
+            let c588: T = T::constant(-0.01666666666666667) * c565;
             let c589: T = c399 + c588;
-            let c590: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c565;
+            let c590: T = T::constant(0.01666666666666667) * c565;
             let c591: T = c401 + c590;
             let c592: T = c402 + c588;
             let c593: T = c403 + c590;
-            let c594: T = <T as ::mpc_runtime::Scalar>::constant(-0.03333333333333334)
-                * c565;
-            let c595: T = c405 + c594;
-            let c596: T = c568 + c595;
-            let c597: T = <T as ::mpc_runtime::Scalar>::constant(0.03333333333333334)
-                * c565;
-            let c598: T = c407 + c597;
-            let c599: T = c569 + c598;
-            let c634: T = c570 - c573;
-            let c635: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c577;
-            let c636: T = c634 * c635;
-            let c637: T = c506 + c636;
-            let c638: T = c577 * c635;
-            let c639: T = c508 + c638;
-            let c640: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c579;
-            let c641: T = c634 * c640;
-            let c642: T = c511 + c641;
-            let c643: T = c577 * c640;
-            let c644: T = c513 + c643;
-            let c645: T = c579 * c640;
-            let c646: T = c515 + c645;
-            let c647: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c580;
-            let c648: T = c634 * c647;
-            let c649: T = c518 + c648;
-            let c650: T = c577 * c647;
-            let c651: T = c520 + c650;
-            let c652: T = c579 * c647;
-            let c653: T = c522 + c652;
-            let c654: T = c580 * c647;
-            let c655: T = c524 + c654;
-            let c656: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c581;
-            let c657: T = c634 * c656;
-            let c658: T = c527 + c657;
-            let c659: T = c577 * c656;
-            let c660: T = c529 + c659;
-            let c661: T = c579 * c656;
-            let c662: T = c531 + c661;
-            let c663: T = c580 * c656;
-            let c664: T = c533 + c663;
-            let c665: T = c581 * c656;
-            let c666: T = c535 + c665;
-            let c667: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c584;
-            let c668: T = c634 * c667;
-            let c669: T = c538 + c668;
-            let c670: T = c577 * c667;
-            let c671: T = c540 + c670;
-            let c672: T = c579 * c667;
-            let c673: T = c542 + c672;
-            let c674: T = c580 * c667;
-            let c675: T = c544 + c674;
-            let c676: T = c581 * c667;
-            let c677: T = c546 + c676;
-            let c678: T = c584 * c667;
-            let c679: T = c548 + c678;
-            let c680: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c587;
-            let c681: T = c634 * c680;
-            let c682: T = c551 + c681;
-            let c683: T = c577 * c680;
-            let c684: T = c553 + c683;
-            let c685: T = c579 * c680;
-            let c686: T = c555 + c685;
-            let c687: T = c580 * c680;
-            let c688: T = c557 + c687;
-            let c689: T = c581 * c680;
-            let c690: T = c559 + c689;
-            let c691: T = c584 * c680;
-            let c692: T = c561 + c691;
-            let c693: T = c587 * c680;
-            let c694: T = c563 + c693;
-            let c695: T = c571 - c574;
-            let c696: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c589;
-            let c697: T = c695 * c696;
-            let c698: T = c637 + c697;
-            let c699: T = c589 * c696;
-            let c700: T = c639 + c699;
-            let c701: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c591;
-            let c702: T = c695 * c701;
-            let c703: T = c642 + c702;
-            let c704: T = c589 * c701;
-            let c705: T = c644 + c704;
-            let c706: T = c591 * c701;
-            let c707: T = c646 + c706;
-            let c708: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c592;
-            let c709: T = c695 * c708;
-            let c710: T = c649 + c709;
-            let c711: T = c589 * c708;
-            let c712: T = c651 + c711;
-            let c713: T = c591 * c708;
-            let c714: T = c653 + c713;
-            let c715: T = c592 * c708;
-            let c716: T = c655 + c715;
-            let c717: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c593;
-            let c718: T = c695 * c717;
-            let c719: T = c658 + c718;
-            let c720: T = c589 * c717;
-            let c721: T = c660 + c720;
-            let c722: T = c591 * c717;
-            let c723: T = c662 + c722;
-            let c724: T = c592 * c717;
-            let c725: T = c664 + c724;
-            let c726: T = c593 * c717;
-            let c727: T = c666 + c726;
-            let c728: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c596;
-            let c729: T = c695 * c728;
-            let c730: T = c669 + c729;
-            let c731: T = c589 * c728;
-            let c732: T = c671 + c731;
-            let c733: T = c591 * c728;
-            let c734: T = c673 + c733;
-            let c735: T = c592 * c728;
-            let c736: T = c675 + c735;
-            let c737: T = c593 * c728;
-            let c738: T = c677 + c737;
-            let c739: T = c596 * c728;
-            let c740: T = c679 + c739;
-            let c741: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c599;
-            let c742: T = c695 * c741;
-            let c743: T = c682 + c742;
-            let c744: T = c589 * c741;
-            let c745: T = c684 + c744;
-            let c746: T = c591 * c741;
-            let c747: T = c686 + c746;
-            let c748: T = c592 * c741;
-            let c749: T = c688 + c748;
-            let c750: T = c593 * c741;
-            let c751: T = c690 + c750;
-            let c752: T = c596 * c741;
-            let c753: T = c692 + c752;
-            let c754: T = c599 * c741;
-            let c755: T = c694 + c754;
-            let c756: T = self.jac[5usize][0usize];
-            let c757: T = self.jac[5usize][1usize];
-            let c758: T = self.jac[5usize][2usize];
-            let c759: T = self.jac[5usize][3usize];
-            let c760: T = self.jac[5usize][4usize];
-            let c761: T = self.jac[5usize][5usize];
-            let c762: T = self.obs[5usize][0usize];
-            let c763: T = self.obs[5usize][1usize];
-            let c765: T = reference.track[5usize][0usize];
-            let c766: T = reference.track[5usize][1usize];
-            let c768: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c756;
+            let c596: T = self.jac[4][4]
+                + (c405 + T::constant(-0.03333333333333334) * c565);
+            let c599: T = self.jac[4][5]
+                + (c407 + T::constant(0.03333333333333334) * c565);
+            let c634: T = self.obs[4][0] - reference.track[4][0];
+            let c635: T = T::constant(20.0) * c577;
+            let c640: T = T::constant(20.0) * c579;
+            let c647: T = T::constant(20.0) * c580;
+            let c656: T = T::constant(20.0) * c581;
+            let c667: T = T::constant(20.0) * c584;
+            let c680: T = T::constant(20.0) * c587;
+            let c695: T = self.obs[4][1] - reference.track[4][1];
+            let c696: T = T::constant(20.0) * c589;
+            let c701: T = T::constant(20.0) * c591;
+            let c708: T = T::constant(20.0) * c592;
+            let c717: T = T::constant(20.0) * c593;
+            let c728: T = T::constant(20.0) * c596;
+            let c741: T = T::constant(20.0) * c599;
+            let c756: T = self.jac[5][0];
+            let c757: T = self.jac[5][1];
+            let c768: T = T::constant(-0.01666666666666667) * c756;
             let c769: T = c577 + c768;
-            let c770: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c756;
+            let c770: T = T::constant(0.01666666666666667) * c756;
             let c771: T = c579 + c770;
             let c772: T = c580 + c768;
             let c773: T = c581 + c770;
-            let c774: T = <T as ::mpc_runtime::Scalar>::constant(-0.05000000000000001)
-                * c756;
-            let c775: T = c584 + c774;
-            let c776: T = c758 + c775;
-            let c777: T = <T as ::mpc_runtime::Scalar>::constant(0.05000000000000001)
-                * c756;
-            let c778: T = c587 + c777;
-            let c779: T = c759 + c778;
-            let c780: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c757;
+            let c776: T = self.jac[5][2]
+                + (c584 + T::constant(-0.05000000000000001) * c756);
+            let c779: T = self.jac[5][3]
+                + (c587 + T::constant(0.05000000000000001) * c756);
+            let c780: T = T::constant(-0.01666666666666667) * c757;
             let c781: T = c589 + c780;
-            let c782: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c757;
+            let c782: T = T::constant(0.01666666666666667) * c757;
             let c783: T = c591 + c782;
             let c784: T = c592 + c780;
             let c785: T = c593 + c782;
-            let c786: T = <T as ::mpc_runtime::Scalar>::constant(-0.05000000000000001)
-                * c757;
-            let c787: T = c596 + c786;
-            let c788: T = c760 + c787;
-            let c789: T = <T as ::mpc_runtime::Scalar>::constant(0.05000000000000001)
-                * c757;
-            let c790: T = c599 + c789;
-            let c791: T = c761 + c790;
-            let c826: T = c762 - c765;
-            let c827: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c769;
-            let c828: T = c826 * c827;
-            let c829: T = c698 + c828;
-            let c830: T = c769 * c827;
-            let c831: T = c700 + c830;
-            let c832: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c771;
-            let c833: T = c826 * c832;
-            let c834: T = c703 + c833;
-            let c835: T = c769 * c832;
-            let c836: T = c705 + c835;
-            let c837: T = c771 * c832;
-            let c838: T = c707 + c837;
-            let c839: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c772;
-            let c840: T = c826 * c839;
-            let c841: T = c710 + c840;
-            let c842: T = c769 * c839;
-            let c843: T = c712 + c842;
-            let c844: T = c771 * c839;
-            let c845: T = c714 + c844;
-            let c846: T = c772 * c839;
-            let c847: T = c716 + c846;
-            let c848: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c773;
-            let c849: T = c826 * c848;
-            let c850: T = c719 + c849;
-            let c851: T = c769 * c848;
-            let c852: T = c721 + c851;
-            let c853: T = c771 * c848;
-            let c854: T = c723 + c853;
-            let c855: T = c772 * c848;
-            let c856: T = c725 + c855;
-            let c857: T = c773 * c848;
-            let c858: T = c727 + c857;
-            let c859: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c776;
-            let c860: T = c826 * c859;
-            let c861: T = c730 + c860;
-            let c862: T = c769 * c859;
-            let c863: T = c732 + c862;
-            let c864: T = c771 * c859;
-            let c865: T = c734 + c864;
-            let c866: T = c772 * c859;
-            let c867: T = c736 + c866;
-            let c868: T = c773 * c859;
-            let c869: T = c738 + c868;
-            let c870: T = c776 * c859;
-            let c871: T = c740 + c870;
-            let c872: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c779;
-            let c873: T = c826 * c872;
-            let c874: T = c743 + c873;
-            let c875: T = c769 * c872;
-            let c876: T = c745 + c875;
-            let c877: T = c771 * c872;
-            let c878: T = c747 + c877;
-            let c879: T = c772 * c872;
-            let c880: T = c749 + c879;
-            let c881: T = c773 * c872;
-            let c882: T = c751 + c881;
-            let c883: T = c776 * c872;
-            let c884: T = c753 + c883;
-            let c885: T = c779 * c872;
-            let c886: T = c755 + c885;
-            let c887: T = c763 - c766;
-            let c888: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c781;
-            let c889: T = c887 * c888;
-            let c890: T = c829 + c889;
-            let c891: T = c781 * c888;
-            let c892: T = c831 + c891;
-            let c893: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c783;
-            let c894: T = c887 * c893;
-            let c895: T = c834 + c894;
-            let c896: T = c781 * c893;
-            let c897: T = c836 + c896;
-            let c898: T = c783 * c893;
-            let c899: T = c838 + c898;
-            let c900: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c784;
-            let c901: T = c887 * c900;
-            let c902: T = c841 + c901;
-            let c903: T = c781 * c900;
-            let c904: T = c843 + c903;
-            let c905: T = c783 * c900;
-            let c906: T = c845 + c905;
-            let c907: T = c784 * c900;
-            let c908: T = c847 + c907;
-            let c909: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c785;
-            let c910: T = c887 * c909;
-            let c911: T = c850 + c910;
-            let c912: T = c781 * c909;
-            let c913: T = c852 + c912;
-            let c914: T = c783 * c909;
-            let c915: T = c854 + c914;
-            let c916: T = c784 * c909;
-            let c917: T = c856 + c916;
-            let c918: T = c785 * c909;
-            let c919: T = c858 + c918;
-            let c920: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c788;
-            let c921: T = c887 * c920;
-            let c922: T = c861 + c921;
-            let c923: T = c781 * c920;
-            let c924: T = c863 + c923;
-            let c925: T = c783 * c920;
-            let c926: T = c865 + c925;
-            let c927: T = c784 * c920;
-            let c928: T = c867 + c927;
-            let c929: T = c785 * c920;
-            let c930: T = c869 + c929;
-            let c931: T = c788 * c920;
-            let c932: T = c871 + c931;
-            let c933: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c791;
-            let c934: T = c887 * c933;
-            let c935: T = c874 + c934;
-            let c936: T = c781 * c933;
-            let c937: T = c876 + c936;
-            let c938: T = c783 * c933;
-            let c939: T = c878 + c938;
-            let c940: T = c784 * c933;
-            let c941: T = c880 + c940;
-            let c942: T = c785 * c933;
-            let c943: T = c882 + c942;
-            let c944: T = c788 * c933;
-            let c945: T = c884 + c944;
-            let c946: T = c791 * c933;
-            let c947: T = c886 + c946;
-            let c948: T = self.jac[6usize][0usize];
-            let c949: T = self.jac[6usize][1usize];
-            let c950: T = self.jac[6usize][2usize];
-            let c951: T = self.jac[6usize][3usize];
-            let c952: T = self.jac[6usize][4usize];
-            let c953: T = self.jac[6usize][5usize];
-            let c954: T = self.obs[6usize][0usize];
-            let c955: T = self.obs[6usize][1usize];
-            let c957: T = reference.track[6usize][0usize];
-            let c958: T = reference.track[6usize][1usize];
-            let c960: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c948;
+            let c788: T = self.jac[5][4]
+                + (c596 + T::constant(-0.05000000000000001) * c757);
+            let c791: T = self.jac[5][5]
+                + (c599 + T::constant(0.05000000000000001) * c757);
+            let c826: T = self.obs[5][0] - reference.track[5][0];
+            let c827: T = T::constant(20.0) * c769;
+            let c832: T = T::constant(20.0) * c771;
+            let c839: T = T::constant(20.0) * c772;
+            let c848: T = T::constant(20.0) * c773;
+            let c859: T = T::constant(20.0) * c776;
+            let c872: T = T::constant(20.0) * c779;
+            let c887: T = self.obs[5][1] - reference.track[5][1];
+            let c888: T = T::constant(20.0) * c781;
+            let c893: T = T::constant(20.0) * c783;
+            let c900: T = T::constant(20.0) * c784;
+            let c909: T = T::constant(20.0) * c785;
+            let c920: T = T::constant(20.0) * c788;
+            let c933: T = T::constant(20.0) * c791;
+            let c948: T = self.jac[6][0];
+            let c949: T = self.jac[6][1];
+            let c960: T = T::constant(-0.01666666666666667) * c948;
             let c961: T = c769 + c960;
-            let c962: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c948;
+            let c962: T = T::constant(0.01666666666666667) * c948;
             let c963: T = c771 + c962;
             let c964: T = c772 + c960;
             let c965: T = c773 + c962;
-            let c966: T = <T as ::mpc_runtime::Scalar>::constant(-0.06666666666666668)
-                * c948;
-            let c967: T = c776 + c966;
-            let c968: T = c950 + c967;
-            let c969: T = <T as ::mpc_runtime::Scalar>::constant(0.06666666666666668)
-                * c948;
-            let c970: T = c779 + c969;
-            let c971: T = c951 + c970;
-            let c972: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c949;
+            let c968: T = self.jac[6][2]
+                + (c776 + T::constant(-0.06666666666666668) * c948);
+            let c971: T = self.jac[6][3]
+                + (c779 + T::constant(0.06666666666666668) * c948);
+            let c972: T = T::constant(-0.01666666666666667) * c949;
             let c973: T = c781 + c972;
-            let c974: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c949;
+            let c974: T = T::constant(0.01666666666666667) * c949;
             let c975: T = c783 + c974;
             let c976: T = c784 + c972;
             let c977: T = c785 + c974;
-            let c978: T = <T as ::mpc_runtime::Scalar>::constant(-0.06666666666666668)
-                * c949;
-            let c979: T = c788 + c978;
-            let c980: T = c952 + c979;
-            let c981: T = <T as ::mpc_runtime::Scalar>::constant(0.06666666666666668)
-                * c949;
-            let c982: T = c791 + c981;
-            let c983: T = c953 + c982;
-            let c1018: T = c954 - c957;
-            let c1019: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c961;
-            let c1020: T = c1018 * c1019;
-            let c1021: T = c890 + c1020;
-            let c1022: T = c961 * c1019;
-            let c1023: T = c892 + c1022;
-            let c1024: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c963;
-            let c1025: T = c1018 * c1024;
-            let c1026: T = c895 + c1025;
-            let c1027: T = c961 * c1024;
-            let c1028: T = c897 + c1027;
-            let c1029: T = c963 * c1024;
-            let c1030: T = c899 + c1029;
-            let c1031: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c964;
-            let c1032: T = c1018 * c1031;
-            let c1033: T = c902 + c1032;
-            let c1034: T = c961 * c1031;
-            let c1035: T = c904 + c1034;
-            let c1036: T = c963 * c1031;
-            let c1037: T = c906 + c1036;
-            let c1038: T = c964 * c1031;
-            let c1039: T = c908 + c1038;
-            let c1040: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c965;
-            let c1041: T = c1018 * c1040;
-            let c1042: T = c911 + c1041;
-            let c1043: T = c961 * c1040;
-            let c1044: T = c913 + c1043;
-            let c1045: T = c963 * c1040;
-            let c1046: T = c915 + c1045;
-            let c1047: T = c964 * c1040;
-            let c1048: T = c917 + c1047;
-            let c1049: T = c965 * c1040;
-            let c1050: T = c919 + c1049;
-            let c1051: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c968;
-            let c1052: T = c1018 * c1051;
-            let c1053: T = c922 + c1052;
-            let c1054: T = c961 * c1051;
-            let c1055: T = c924 + c1054;
-            let c1056: T = c963 * c1051;
-            let c1057: T = c926 + c1056;
-            let c1058: T = c964 * c1051;
-            let c1059: T = c928 + c1058;
-            let c1060: T = c965 * c1051;
-            let c1061: T = c930 + c1060;
-            let c1062: T = c968 * c1051;
-            let c1063: T = c932 + c1062;
-            let c1064: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c971;
-            let c1065: T = c1018 * c1064;
-            let c1066: T = c935 + c1065;
-            let c1067: T = c961 * c1064;
-            let c1068: T = c937 + c1067;
-            let c1069: T = c963 * c1064;
-            let c1070: T = c939 + c1069;
-            let c1071: T = c964 * c1064;
-            let c1072: T = c941 + c1071;
-            let c1073: T = c965 * c1064;
-            let c1074: T = c943 + c1073;
-            let c1075: T = c968 * c1064;
-            let c1076: T = c945 + c1075;
-            let c1077: T = c971 * c1064;
-            let c1078: T = c947 + c1077;
-            let c1079: T = c955 - c958;
-            let c1080: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c973;
-            let c1081: T = c1079 * c1080;
-            let c1082: T = c1021 + c1081;
-            let c1083: T = c973 * c1080;
-            let c1084: T = c1023 + c1083;
-            let c1085: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c975;
-            let c1086: T = c1079 * c1085;
-            let c1087: T = c1026 + c1086;
-            let c1088: T = c973 * c1085;
-            let c1089: T = c1028 + c1088;
-            let c1090: T = c975 * c1085;
-            let c1091: T = c1030 + c1090;
-            let c1092: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c976;
-            let c1093: T = c1079 * c1092;
-            let c1094: T = c1033 + c1093;
-            let c1095: T = c973 * c1092;
-            let c1096: T = c1035 + c1095;
-            let c1097: T = c975 * c1092;
-            let c1098: T = c1037 + c1097;
-            let c1099: T = c976 * c1092;
-            let c1100: T = c1039 + c1099;
-            let c1101: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c977;
-            let c1102: T = c1079 * c1101;
-            let c1103: T = c1042 + c1102;
-            let c1104: T = c973 * c1101;
-            let c1105: T = c1044 + c1104;
-            let c1106: T = c975 * c1101;
-            let c1107: T = c1046 + c1106;
-            let c1108: T = c976 * c1101;
-            let c1109: T = c1048 + c1108;
-            let c1110: T = c977 * c1101;
-            let c1111: T = c1050 + c1110;
-            let c1112: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c980;
-            let c1113: T = c1079 * c1112;
-            let c1114: T = c1053 + c1113;
-            let c1115: T = c973 * c1112;
-            let c1116: T = c1055 + c1115;
-            let c1117: T = c975 * c1112;
-            let c1118: T = c1057 + c1117;
-            let c1119: T = c976 * c1112;
-            let c1120: T = c1059 + c1119;
-            let c1121: T = c977 * c1112;
-            let c1122: T = c1061 + c1121;
-            let c1123: T = c980 * c1112;
-            let c1124: T = c1063 + c1123;
-            let c1125: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c983;
-            let c1126: T = c1079 * c1125;
-            let c1127: T = c1066 + c1126;
-            let c1128: T = c973 * c1125;
-            let c1129: T = c1068 + c1128;
-            let c1130: T = c975 * c1125;
-            let c1131: T = c1070 + c1130;
-            let c1132: T = c976 * c1125;
-            let c1133: T = c1072 + c1132;
-            let c1134: T = c977 * c1125;
-            let c1135: T = c1074 + c1134;
-            let c1136: T = c980 * c1125;
-            let c1137: T = c1076 + c1136;
-            let c1138: T = c983 * c1125;
-            let c1139: T = c1078 + c1138;
-            let c1140: T = self.jac[7usize][0usize];
-            let c1141: T = self.jac[7usize][1usize];
-            let c1142: T = self.jac[7usize][2usize];
-            let c1143: T = self.jac[7usize][3usize];
-            let c1144: T = self.jac[7usize][4usize];
-            let c1145: T = self.jac[7usize][5usize];
-            let c1146: T = self.obs[7usize][0usize];
-            let c1147: T = self.obs[7usize][1usize];
-            let c1149: T = reference.track[7usize][0usize];
-            let c1150: T = reference.track[7usize][1usize];
-            let c1152: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c1140;
+            let c980: T = self.jac[6][4]
+                + (c788 + T::constant(-0.06666666666666668) * c949);
+            let c983: T = self.jac[6][5]
+                + (c791 + T::constant(0.06666666666666668) * c949);
+            let c1018: T = self.obs[6][0] - reference.track[6][0];
+            let c1019: T = T::constant(20.0) * c961;
+            let c1024: T = T::constant(20.0) * c963;
+            let c1031: T = T::constant(20.0) * c964;
+            let c1040: T = T::constant(20.0) * c965;
+            let c1051: T = T::constant(20.0) * c968;
+            let c1064: T = T::constant(20.0) * c971;
+            let c1079: T = self.obs[6][1] - reference.track[6][1];
+            let c1080: T = T::constant(20.0) * c973;
+            let c1085: T = T::constant(20.0) * c975;
+            let c1092: T = T::constant(20.0) * c976;
+            let c1101: T = T::constant(20.0) * c977;
+            let c1112: T = T::constant(20.0) * c980;
+            let c1125: T = T::constant(20.0) * c983;
+            let c1140: T = self.jac[7][0];
+            let c1141: T = self.jac[7][1];
+            let c1152: T = T::constant(-0.01666666666666667) * c1140;
             let c1153: T = c961 + c1152;
-            let c1154: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c1140;
+            let c1154: T = T::constant(0.01666666666666667) * c1140;
             let c1155: T = c963 + c1154;
             let c1156: T = c964 + c1152;
             let c1157: T = c965 + c1154;
-            let c1158: T = <T as ::mpc_runtime::Scalar>::constant(-0.08333333333333334)
-                * c1140;
-            let c1159: T = c968 + c1158;
-            let c1160: T = c1142 + c1159;
-            let c1161: T = <T as ::mpc_runtime::Scalar>::constant(0.08333333333333334)
-                * c1140;
-            let c1162: T = c971 + c1161;
-            let c1163: T = c1143 + c1162;
-            let c1164: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c1141;
+            let c1160: T = self.jac[7][2]
+                + (c968 + T::constant(-0.08333333333333334) * c1140);
+            let c1163: T = self.jac[7][3]
+                + (c971 + T::constant(0.08333333333333334) * c1140);
+            let c1164: T = T::constant(-0.01666666666666667) * c1141;
             let c1165: T = c973 + c1164;
-            let c1166: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c1141;
+            let c1166: T = T::constant(0.01666666666666667) * c1141;
             let c1167: T = c975 + c1166;
             let c1168: T = c976 + c1164;
             let c1169: T = c977 + c1166;
-            let c1170: T = <T as ::mpc_runtime::Scalar>::constant(-0.08333333333333334)
-                * c1141;
-            let c1171: T = c980 + c1170;
-            let c1172: T = c1144 + c1171;
-            let c1173: T = <T as ::mpc_runtime::Scalar>::constant(0.08333333333333334)
-                * c1141;
-            let c1174: T = c983 + c1173;
-            let c1175: T = c1145 + c1174;
-            let c1210: T = c1146 - c1149;
-            let c1211: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1153;
-            let c1212: T = c1210 * c1211;
-            let c1213: T = c1082 + c1212;
-            let c1214: T = c1153 * c1211;
-            let c1215: T = c1084 + c1214;
-            let c1216: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1155;
-            let c1217: T = c1210 * c1216;
-            let c1218: T = c1087 + c1217;
-            let c1219: T = c1153 * c1216;
-            let c1220: T = c1089 + c1219;
-            let c1221: T = c1155 * c1216;
-            let c1222: T = c1091 + c1221;
-            let c1223: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1156;
-            let c1224: T = c1210 * c1223;
-            let c1225: T = c1094 + c1224;
-            let c1226: T = c1153 * c1223;
-            let c1227: T = c1096 + c1226;
-            let c1228: T = c1155 * c1223;
-            let c1229: T = c1098 + c1228;
-            let c1230: T = c1156 * c1223;
-            let c1231: T = c1100 + c1230;
-            let c1232: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1157;
-            let c1233: T = c1210 * c1232;
-            let c1234: T = c1103 + c1233;
-            let c1235: T = c1153 * c1232;
-            let c1236: T = c1105 + c1235;
-            let c1237: T = c1155 * c1232;
-            let c1238: T = c1107 + c1237;
-            let c1239: T = c1156 * c1232;
-            let c1240: T = c1109 + c1239;
-            let c1241: T = c1157 * c1232;
-            let c1242: T = c1111 + c1241;
-            let c1243: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1160;
-            let c1244: T = c1210 * c1243;
-            let c1245: T = c1114 + c1244;
-            let c1246: T = c1153 * c1243;
-            let c1247: T = c1116 + c1246;
-            let c1248: T = c1155 * c1243;
-            let c1249: T = c1118 + c1248;
-            let c1250: T = c1156 * c1243;
-            let c1251: T = c1120 + c1250;
-            let c1252: T = c1157 * c1243;
-            let c1253: T = c1122 + c1252;
-            let c1254: T = c1160 * c1243;
-            let c1255: T = c1124 + c1254;
-            let c1256: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1163;
-            let c1257: T = c1210 * c1256;
-            let c1258: T = c1127 + c1257;
-            let c1259: T = c1153 * c1256;
-            let c1260: T = c1129 + c1259;
-            let c1261: T = c1155 * c1256;
-            let c1262: T = c1131 + c1261;
-            let c1263: T = c1156 * c1256;
-            let c1264: T = c1133 + c1263;
-            let c1265: T = c1157 * c1256;
-            let c1266: T = c1135 + c1265;
-            let c1267: T = c1160 * c1256;
-            let c1268: T = c1137 + c1267;
-            let c1269: T = c1163 * c1256;
-            let c1270: T = c1139 + c1269;
-            let c1271: T = c1147 - c1150;
-            let c1272: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1165;
-            let c1273: T = c1271 * c1272;
-            let c1274: T = c1213 + c1273;
-            let c1275: T = c1165 * c1272;
-            let c1276: T = c1215 + c1275;
-            let c1277: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1167;
-            let c1278: T = c1271 * c1277;
-            let c1279: T = c1218 + c1278;
-            let c1280: T = c1165 * c1277;
-            let c1281: T = c1220 + c1280;
-            let c1282: T = c1167 * c1277;
-            let c1283: T = c1222 + c1282;
-            let c1284: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1168;
-            let c1285: T = c1271 * c1284;
-            let c1286: T = c1225 + c1285;
-            let c1287: T = c1165 * c1284;
-            let c1288: T = c1227 + c1287;
-            let c1289: T = c1167 * c1284;
-            let c1290: T = c1229 + c1289;
-            let c1291: T = c1168 * c1284;
-            let c1292: T = c1231 + c1291;
-            let c1293: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1169;
-            let c1294: T = c1271 * c1293;
-            let c1295: T = c1234 + c1294;
-            let c1296: T = c1165 * c1293;
-            let c1297: T = c1236 + c1296;
-            let c1298: T = c1167 * c1293;
-            let c1299: T = c1238 + c1298;
-            let c1300: T = c1168 * c1293;
-            let c1301: T = c1240 + c1300;
-            let c1302: T = c1169 * c1293;
-            let c1303: T = c1242 + c1302;
-            let c1304: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1172;
-            let c1305: T = c1271 * c1304;
-            let c1306: T = c1245 + c1305;
-            let c1307: T = c1165 * c1304;
-            let c1308: T = c1247 + c1307;
-            let c1309: T = c1167 * c1304;
-            let c1310: T = c1249 + c1309;
-            let c1311: T = c1168 * c1304;
-            let c1312: T = c1251 + c1311;
-            let c1313: T = c1169 * c1304;
-            let c1314: T = c1253 + c1313;
-            let c1315: T = c1172 * c1304;
-            let c1316: T = c1255 + c1315;
-            let c1317: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1175;
-            let c1318: T = c1271 * c1317;
-            let c1319: T = c1258 + c1318;
-            let c1320: T = c1165 * c1317;
-            let c1321: T = c1260 + c1320;
-            let c1322: T = c1167 * c1317;
-            let c1323: T = c1262 + c1322;
-            let c1324: T = c1168 * c1317;
-            let c1325: T = c1264 + c1324;
-            let c1326: T = c1169 * c1317;
-            let c1327: T = c1266 + c1326;
-            let c1328: T = c1172 * c1317;
-            let c1329: T = c1268 + c1328;
-            let c1330: T = c1175 * c1317;
-            let c1331: T = c1270 + c1330;
-            let c1332: T = self.jac[8usize][0usize];
-            let c1333: T = self.jac[8usize][1usize];
-            let c1334: T = self.jac[8usize][2usize];
-            let c1335: T = self.jac[8usize][3usize];
-            let c1336: T = self.jac[8usize][4usize];
-            let c1337: T = self.jac[8usize][5usize];
-            let c1338: T = self.obs[8usize][0usize];
-            let c1339: T = self.obs[8usize][1usize];
-            let c1341: T = reference.track[8usize][0usize];
-            let c1342: T = reference.track[8usize][1usize];
-            let c1344: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c1332;
+            let c1172: T = self.jac[7][4]
+                + (c980 + T::constant(-0.08333333333333334) * c1141);
+            let c1175: T = self.jac[7][5]
+                + (c983 + T::constant(0.08333333333333334) * c1141);
+            let c1210: T = self.obs[7][0] - reference.track[7][0];
+            let c1211: T = T::constant(20.0) * c1153;
+            let c1216: T = T::constant(20.0) * c1155;
+            let c1223: T = T::constant(20.0) * c1156;
+            let c1232: T = T::constant(20.0) * c1157;
+            let c1243: T = T::constant(20.0) * c1160;
+            let c1256: T = T::constant(20.0) * c1163;
+            let c1271: T = self.obs[7][1] - reference.track[7][1];
+            let c1272: T = T::constant(20.0) * c1165;
+            let c1277: T = T::constant(20.0) * c1167;
+            let c1284: T = T::constant(20.0) * c1168;
+            let c1293: T = T::constant(20.0) * c1169;
+            let c1304: T = T::constant(20.0) * c1172;
+            let c1317: T = T::constant(20.0) * c1175;
+            let c1332: T = self.jac[8][0];
+            let c1333: T = self.jac[8][1];
+            let c1344: T = T::constant(-0.01666666666666667) * c1332;
             let c1345: T = c1153 + c1344;
-            let c1346: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c1332;
+            let c1346: T = T::constant(0.01666666666666667) * c1332;
             let c1347: T = c1155 + c1346;
             let c1348: T = c1156 + c1344;
             let c1349: T = c1157 + c1346;
-            let c1350: T = <T as ::mpc_runtime::Scalar>::constant(-0.1) * c1332;
-            let c1351: T = c1160 + c1350;
-            let c1352: T = c1334 + c1351;
-            let c1353: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1332;
-            let c1354: T = c1163 + c1353;
-            let c1355: T = c1335 + c1354;
-            let c1356: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c1333;
+            let c1352: T = self.jac[8][2] + (c1160 + T::constant(-0.1) * c1332);
+            let c1355: T = self.jac[8][3] + (c1163 + T::constant(0.1) * c1332);
+            let c1356: T = T::constant(-0.01666666666666667) * c1333;
             let c1357: T = c1165 + c1356;
-            let c1358: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c1333;
+            let c1358: T = T::constant(0.01666666666666667) * c1333;
             let c1359: T = c1167 + c1358;
             let c1360: T = c1168 + c1356;
             let c1361: T = c1169 + c1358;
-            let c1362: T = <T as ::mpc_runtime::Scalar>::constant(-0.1) * c1333;
-            let c1363: T = c1172 + c1362;
-            let c1364: T = c1336 + c1363;
-            let c1365: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1333;
-            let c1366: T = c1175 + c1365;
-            let c1367: T = c1337 + c1366;
-            let c1402: T = c1338 - c1341;
-            let c1403: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1345;
-            let c1404: T = c1402 * c1403;
-            let c1405: T = c1274 + c1404;
-            let c1406: T = c1345 * c1403;
-            let c1407: T = c1276 + c1406;
-            let c1408: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1347;
-            let c1409: T = c1402 * c1408;
-            let c1410: T = c1279 + c1409;
-            let c1411: T = c1345 * c1408;
-            let c1412: T = c1281 + c1411;
-            let c1413: T = c1347 * c1408;
-            let c1414: T = c1283 + c1413;
-            let c1415: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1348;
-            let c1416: T = c1402 * c1415;
-            let c1417: T = c1286 + c1416;
-            let c1418: T = c1345 * c1415;
-            let c1419: T = c1288 + c1418;
-            let c1420: T = c1347 * c1415;
-            let c1421: T = c1290 + c1420;
-            let c1422: T = c1348 * c1415;
-            let c1423: T = c1292 + c1422;
-            let c1424: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1349;
-            let c1425: T = c1402 * c1424;
-            let c1426: T = c1295 + c1425;
-            let c1427: T = c1345 * c1424;
-            let c1428: T = c1297 + c1427;
-            let c1429: T = c1347 * c1424;
-            let c1430: T = c1299 + c1429;
-            let c1431: T = c1348 * c1424;
-            let c1432: T = c1301 + c1431;
-            let c1433: T = c1349 * c1424;
-            let c1434: T = c1303 + c1433;
-            let c1435: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1352;
-            let c1436: T = c1402 * c1435;
-            let c1437: T = c1306 + c1436;
-            let c1438: T = c1345 * c1435;
-            let c1439: T = c1308 + c1438;
-            let c1440: T = c1347 * c1435;
-            let c1441: T = c1310 + c1440;
-            let c1442: T = c1348 * c1435;
-            let c1443: T = c1312 + c1442;
-            let c1444: T = c1349 * c1435;
-            let c1445: T = c1314 + c1444;
-            let c1446: T = c1352 * c1435;
-            let c1447: T = c1316 + c1446;
-            let c1448: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1355;
-            let c1449: T = c1402 * c1448;
-            let c1450: T = c1319 + c1449;
-            let c1451: T = c1345 * c1448;
-            let c1452: T = c1321 + c1451;
-            let c1453: T = c1347 * c1448;
-            let c1454: T = c1323 + c1453;
-            let c1455: T = c1348 * c1448;
-            let c1456: T = c1325 + c1455;
-            let c1457: T = c1349 * c1448;
-            let c1458: T = c1327 + c1457;
-            let c1459: T = c1352 * c1448;
-            let c1460: T = c1329 + c1459;
-            let c1461: T = c1355 * c1448;
-            let c1462: T = c1331 + c1461;
-            let c1463: T = c1339 - c1342;
-            let c1464: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1357;
-            let c1465: T = c1463 * c1464;
-            let c1466: T = c1405 + c1465;
-            let c1467: T = c1357 * c1464;
-            let c1468: T = c1407 + c1467;
-            let c1469: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1359;
-            let c1470: T = c1463 * c1469;
-            let c1471: T = c1410 + c1470;
-            let c1472: T = c1357 * c1469;
-            let c1473: T = c1412 + c1472;
-            let c1474: T = c1359 * c1469;
-            let c1475: T = c1414 + c1474;
-            let c1476: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1360;
-            let c1477: T = c1463 * c1476;
-            let c1478: T = c1417 + c1477;
-            let c1479: T = c1357 * c1476;
-            let c1480: T = c1419 + c1479;
-            let c1481: T = c1359 * c1476;
-            let c1482: T = c1421 + c1481;
-            let c1483: T = c1360 * c1476;
-            let c1484: T = c1423 + c1483;
-            let c1485: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1361;
-            let c1486: T = c1463 * c1485;
-            let c1487: T = c1426 + c1486;
-            let c1488: T = c1357 * c1485;
-            let c1489: T = c1428 + c1488;
-            let c1490: T = c1359 * c1485;
-            let c1491: T = c1430 + c1490;
-            let c1492: T = c1360 * c1485;
-            let c1493: T = c1432 + c1492;
-            let c1494: T = c1361 * c1485;
-            let c1495: T = c1434 + c1494;
-            let c1496: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1364;
-            let c1497: T = c1463 * c1496;
-            let c1498: T = c1437 + c1497;
-            let c1499: T = c1357 * c1496;
-            let c1500: T = c1439 + c1499;
-            let c1501: T = c1359 * c1496;
-            let c1502: T = c1441 + c1501;
-            let c1503: T = c1360 * c1496;
-            let c1504: T = c1443 + c1503;
-            let c1505: T = c1361 * c1496;
-            let c1506: T = c1445 + c1505;
-            let c1507: T = c1364 * c1496;
-            let c1508: T = c1447 + c1507;
-            let c1509: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1367;
-            let c1510: T = c1463 * c1509;
-            let c1511: T = c1450 + c1510;
-            let c1512: T = c1357 * c1509;
-            let c1513: T = c1452 + c1512;
-            let c1514: T = c1359 * c1509;
-            let c1515: T = c1454 + c1514;
-            let c1516: T = c1360 * c1509;
-            let c1517: T = c1456 + c1516;
-            let c1518: T = c1361 * c1509;
-            let c1519: T = c1458 + c1518;
-            let c1520: T = c1364 * c1509;
-            let c1521: T = c1460 + c1520;
-            let c1522: T = c1367 * c1509;
-            let c1523: T = c1462 + c1522;
-            let c1524: T = self.jac[9usize][0usize];
-            let c1525: T = self.jac[9usize][1usize];
-            let c1526: T = self.jac[9usize][2usize];
-            let c1527: T = self.jac[9usize][3usize];
-            let c1528: T = self.jac[9usize][4usize];
-            let c1529: T = self.jac[9usize][5usize];
-            let c1530: T = self.obs[9usize][0usize];
-            let c1531: T = self.obs[9usize][1usize];
-            let c1533: T = reference.track[9usize][0usize];
-            let c1534: T = reference.track[9usize][1usize];
-            let c1536: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c1524;
+            let c1364: T = self.jac[8][4] + (c1172 + T::constant(-0.1) * c1333);
+            let c1367: T = self.jac[8][5] + (c1175 + T::constant(0.1) * c1333);
+            let c1402: T = self.obs[8][0] - reference.track[8][0];
+            let c1403: T = T::constant(20.0) * c1345;
+            let c1408: T = T::constant(20.0) * c1347;
+            let c1415: T = T::constant(20.0) * c1348;
+            let c1424: T = T::constant(20.0) * c1349;
+            let c1435: T = T::constant(20.0) * c1352;
+            let c1448: T = T::constant(20.0) * c1355;
+            let c1463: T = self.obs[8][1] - reference.track[8][1];
+            let c1464: T = T::constant(20.0) * c1357;
+            let c1469: T = T::constant(20.0) * c1359;
+            let c1476: T = T::constant(20.0) * c1360;
+            let c1485: T = T::constant(20.0) * c1361;
+            let c1496: T = T::constant(20.0) * c1364;
+            let c1509: T = T::constant(20.0) * c1367;
+            let c1524: T = self.jac[9][0];
+            let c1525: T = self.jac[9][1];
+            let c1536: T = T::constant(-0.01666666666666667) * c1524;
             let c1537: T = c1345 + c1536;
-            let c1538: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c1524;
+            let c1538: T = T::constant(0.01666666666666667) * c1524;
             let c1539: T = c1347 + c1538;
             let c1540: T = c1348 + c1536;
             let c1541: T = c1349 + c1538;
-            let c1542: T = <T as ::mpc_runtime::Scalar>::constant(-0.11666666666666667)
-                * c1524;
-            let c1543: T = c1352 + c1542;
-            let c1544: T = c1526 + c1543;
-            let c1545: T = <T as ::mpc_runtime::Scalar>::constant(0.11666666666666667)
-                * c1524;
-            let c1546: T = c1355 + c1545;
-            let c1547: T = c1527 + c1546;
-            let c1548: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c1525;
+            let c1544: T = self.jac[9][2]
+                + (c1352 + T::constant(-0.11666666666666667) * c1524);
+            let c1547: T = self.jac[9][3]
+                + (c1355 + T::constant(0.11666666666666667) * c1524);
+            let c1548: T = T::constant(-0.01666666666666667) * c1525;
             let c1549: T = c1357 + c1548;
-            let c1550: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c1525;
+            let c1550: T = T::constant(0.01666666666666667) * c1525;
             let c1551: T = c1359 + c1550;
             let c1552: T = c1360 + c1548;
             let c1553: T = c1361 + c1550;
-            let c1554: T = <T as ::mpc_runtime::Scalar>::constant(-0.11666666666666667)
-                * c1525;
-            let c1555: T = c1364 + c1554;
-            let c1556: T = c1528 + c1555;
-            let c1557: T = <T as ::mpc_runtime::Scalar>::constant(0.11666666666666667)
-                * c1525;
-            let c1558: T = c1367 + c1557;
-            let c1559: T = c1529 + c1558;
-            let c1594: T = c1530 - c1533;
-            let c1595: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1537;
-            let c1596: T = c1594 * c1595;
-            let c1597: T = c1466 + c1596;
-            let c1598: T = c1537 * c1595;
-            let c1599: T = c1468 + c1598;
-            let c1600: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1539;
-            let c1601: T = c1594 * c1600;
-            let c1602: T = c1471 + c1601;
-            let c1603: T = c1537 * c1600;
-            let c1604: T = c1473 + c1603;
-            let c1605: T = c1539 * c1600;
-            let c1606: T = c1475 + c1605;
-            let c1607: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1540;
-            let c1608: T = c1594 * c1607;
-            let c1609: T = c1478 + c1608;
-            let c1610: T = c1537 * c1607;
-            let c1611: T = c1480 + c1610;
-            let c1612: T = c1539 * c1607;
-            let c1613: T = c1482 + c1612;
-            let c1614: T = c1540 * c1607;
-            let c1615: T = c1484 + c1614;
-            let c1616: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1541;
-            let c1617: T = c1594 * c1616;
-            let c1618: T = c1487 + c1617;
-            let c1619: T = c1537 * c1616;
-            let c1620: T = c1489 + c1619;
-            let c1621: T = c1539 * c1616;
-            let c1622: T = c1491 + c1621;
-            let c1623: T = c1540 * c1616;
-            let c1624: T = c1493 + c1623;
-            let c1625: T = c1541 * c1616;
-            let c1626: T = c1495 + c1625;
-            let c1627: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1544;
-            let c1628: T = c1594 * c1627;
-            let c1629: T = c1498 + c1628;
-            let c1630: T = c1537 * c1627;
-            let c1631: T = c1500 + c1630;
-            let c1632: T = c1539 * c1627;
-            let c1633: T = c1502 + c1632;
-            let c1634: T = c1540 * c1627;
-            let c1635: T = c1504 + c1634;
-            let c1636: T = c1541 * c1627;
-            let c1637: T = c1506 + c1636;
-            let c1638: T = c1544 * c1627;
-            let c1639: T = c1508 + c1638;
-            let c1640: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1547;
-            let c1641: T = c1594 * c1640;
-            let c1642: T = c1511 + c1641;
-            let c1643: T = c1537 * c1640;
-            let c1644: T = c1513 + c1643;
-            let c1645: T = c1539 * c1640;
-            let c1646: T = c1515 + c1645;
-            let c1647: T = c1540 * c1640;
-            let c1648: T = c1517 + c1647;
-            let c1649: T = c1541 * c1640;
-            let c1650: T = c1519 + c1649;
-            let c1651: T = c1544 * c1640;
-            let c1652: T = c1521 + c1651;
-            let c1653: T = c1547 * c1640;
-            let c1654: T = c1523 + c1653;
-            let c1655: T = c1531 - c1534;
-            let c1656: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1549;
-            let c1657: T = c1655 * c1656;
-            let c1658: T = c1597 + c1657;
-            let c1659: T = c1549 * c1656;
-            let c1660: T = c1599 + c1659;
-            let c1661: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1551;
-            let c1662: T = c1655 * c1661;
-            let c1663: T = c1602 + c1662;
-            let c1664: T = c1549 * c1661;
-            let c1665: T = c1604 + c1664;
-            let c1666: T = c1551 * c1661;
-            let c1667: T = c1606 + c1666;
-            let c1668: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1552;
-            let c1669: T = c1655 * c1668;
-            let c1670: T = c1609 + c1669;
-            let c1671: T = c1549 * c1668;
-            let c1672: T = c1611 + c1671;
-            let c1673: T = c1551 * c1668;
-            let c1674: T = c1613 + c1673;
-            let c1675: T = c1552 * c1668;
-            let c1676: T = c1615 + c1675;
-            let c1677: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1553;
-            let c1678: T = c1655 * c1677;
-            let c1679: T = c1618 + c1678;
-            let c1680: T = c1549 * c1677;
-            let c1681: T = c1620 + c1680;
-            let c1682: T = c1551 * c1677;
-            let c1683: T = c1622 + c1682;
-            let c1684: T = c1552 * c1677;
-            let c1685: T = c1624 + c1684;
-            let c1686: T = c1553 * c1677;
-            let c1687: T = c1626 + c1686;
-            let c1688: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1556;
-            let c1689: T = c1655 * c1688;
-            let c1690: T = c1629 + c1689;
-            let c1691: T = c1549 * c1688;
-            let c1692: T = c1631 + c1691;
-            let c1693: T = c1551 * c1688;
-            let c1694: T = c1633 + c1693;
-            let c1695: T = c1552 * c1688;
-            let c1696: T = c1635 + c1695;
-            let c1697: T = c1553 * c1688;
-            let c1698: T = c1637 + c1697;
-            let c1699: T = c1556 * c1688;
-            let c1700: T = c1639 + c1699;
-            let c1701: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1559;
-            let c1702: T = c1655 * c1701;
-            let c1703: T = c1642 + c1702;
-            let c1704: T = c1549 * c1701;
-            let c1705: T = c1644 + c1704;
-            let c1706: T = c1551 * c1701;
-            let c1707: T = c1646 + c1706;
-            let c1708: T = c1552 * c1701;
-            let c1709: T = c1648 + c1708;
-            let c1710: T = c1553 * c1701;
-            let c1711: T = c1650 + c1710;
-            let c1712: T = c1556 * c1701;
-            let c1713: T = c1652 + c1712;
-            let c1714: T = c1559 * c1701;
-            let c1715: T = c1654 + c1714;
-            let c1716: T = self.jac[10usize][0usize];
-            let c1717: T = self.jac[10usize][1usize];
-            let c1718: T = self.jac[10usize][2usize];
-            let c1719: T = self.jac[10usize][3usize];
-            let c1720: T = self.jac[10usize][4usize];
-            let c1721: T = self.jac[10usize][5usize];
-            let c1722: T = self.obs[10usize][0usize];
-            let c1723: T = self.obs[10usize][1usize];
-            let c1725: T = reference.track[10usize][0usize];
-            let c1726: T = reference.track[10usize][1usize];
-            let c1728: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c1716;
+            let c1556: T = self.jac[9][4]
+                + (c1364 + T::constant(-0.11666666666666667) * c1525);
+            let c1559: T = self.jac[9][5]
+                + (c1367 + T::constant(0.11666666666666667) * c1525);
+            let c1594: T = self.obs[9][0] - reference.track[9][0];
+            let c1595: T = T::constant(20.0) * c1537;
+            let c1600: T = T::constant(20.0) * c1539;
+            let c1607: T = T::constant(20.0) * c1540;
+            let c1616: T = T::constant(20.0) * c1541;
+            let c1627: T = T::constant(20.0) * c1544;
+            let c1640: T = T::constant(20.0) * c1547;
+            let c1655: T = self.obs[9][1] - reference.track[9][1];
+            let c1656: T = T::constant(20.0) * c1549;
+            let c1661: T = T::constant(20.0) * c1551;
+            let c1668: T = T::constant(20.0) * c1552;
+            let c1677: T = T::constant(20.0) * c1553;
+            let c1688: T = T::constant(20.0) * c1556;
+            let c1701: T = T::constant(20.0) * c1559;
+            let c1716: T = self.jac[10][0];
+            let c1717: T = self.jac[10][1];
+            let c1728: T = T::constant(-0.01666666666666667) * c1716;
             let c1729: T = c1537 + c1728;
-            let c1730: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c1716;
+            let c1730: T = T::constant(0.01666666666666667) * c1716;
             let c1731: T = c1539 + c1730;
             let c1732: T = c1540 + c1728;
             let c1733: T = c1541 + c1730;
-            let c1734: T = <T as ::mpc_runtime::Scalar>::constant(-0.13333333333333333)
-                * c1716;
-            let c1735: T = c1544 + c1734;
-            let c1736: T = c1718 + c1735;
-            let c1737: T = <T as ::mpc_runtime::Scalar>::constant(0.13333333333333333)
-                * c1716;
-            let c1738: T = c1547 + c1737;
-            let c1739: T = c1719 + c1738;
-            let c1740: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c1717;
+            let c1736: T = self.jac[10][2]
+                + (c1544 + T::constant(-0.13333333333333333) * c1716);
+            let c1739: T = self.jac[10][3]
+                + (c1547 + T::constant(0.13333333333333333) * c1716);
+            let c1740: T = T::constant(-0.01666666666666667) * c1717;
             let c1741: T = c1549 + c1740;
-            let c1742: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c1717;
+            let c1742: T = T::constant(0.01666666666666667) * c1717;
             let c1743: T = c1551 + c1742;
             let c1744: T = c1552 + c1740;
             let c1745: T = c1553 + c1742;
-            let c1746: T = <T as ::mpc_runtime::Scalar>::constant(-0.13333333333333333)
-                * c1717;
-            let c1747: T = c1556 + c1746;
-            let c1748: T = c1720 + c1747;
-            let c1749: T = <T as ::mpc_runtime::Scalar>::constant(0.13333333333333333)
-                * c1717;
-            let c1750: T = c1559 + c1749;
-            let c1751: T = c1721 + c1750;
-            let c1786: T = c1722 - c1725;
-            let c1787: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1729;
-            let c1788: T = c1786 * c1787;
-            let c1789: T = c1658 + c1788;
-            let c1790: T = c1729 * c1787;
-            let c1791: T = c1660 + c1790;
-            let c1792: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1731;
-            let c1793: T = c1786 * c1792;
-            let c1794: T = c1663 + c1793;
-            let c1795: T = c1729 * c1792;
-            let c1796: T = c1665 + c1795;
-            let c1797: T = c1731 * c1792;
-            let c1798: T = c1667 + c1797;
-            let c1799: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1732;
-            let c1800: T = c1786 * c1799;
-            let c1801: T = c1670 + c1800;
-            let c1802: T = c1729 * c1799;
-            let c1803: T = c1672 + c1802;
-            let c1804: T = c1731 * c1799;
-            let c1805: T = c1674 + c1804;
-            let c1806: T = c1732 * c1799;
-            let c1807: T = c1676 + c1806;
-            let c1808: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1733;
-            let c1809: T = c1786 * c1808;
-            let c1810: T = c1679 + c1809;
-            let c1811: T = c1729 * c1808;
-            let c1812: T = c1681 + c1811;
-            let c1813: T = c1731 * c1808;
-            let c1814: T = c1683 + c1813;
-            let c1815: T = c1732 * c1808;
-            let c1816: T = c1685 + c1815;
-            let c1817: T = c1733 * c1808;
-            let c1818: T = c1687 + c1817;
-            let c1819: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1736;
-            let c1820: T = c1786 * c1819;
-            let c1821: T = c1690 + c1820;
-            let c1822: T = c1729 * c1819;
-            let c1823: T = c1692 + c1822;
-            let c1824: T = c1731 * c1819;
-            let c1825: T = c1694 + c1824;
-            let c1826: T = c1732 * c1819;
-            let c1827: T = c1696 + c1826;
-            let c1828: T = c1733 * c1819;
-            let c1829: T = c1698 + c1828;
-            let c1830: T = c1736 * c1819;
-            let c1831: T = c1700 + c1830;
-            let c1832: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1739;
-            let c1833: T = c1786 * c1832;
-            let c1834: T = c1703 + c1833;
-            let c1835: T = c1729 * c1832;
-            let c1836: T = c1705 + c1835;
-            let c1837: T = c1731 * c1832;
-            let c1838: T = c1707 + c1837;
-            let c1839: T = c1732 * c1832;
-            let c1840: T = c1709 + c1839;
-            let c1841: T = c1733 * c1832;
-            let c1842: T = c1711 + c1841;
-            let c1843: T = c1736 * c1832;
-            let c1844: T = c1713 + c1843;
-            let c1845: T = c1739 * c1832;
-            let c1846: T = c1715 + c1845;
-            let c1847: T = c1723 - c1726;
-            let c1848: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1741;
-            let c1849: T = c1847 * c1848;
-            let c1850: T = c1789 + c1849;
-            let c1851: T = c1741 * c1848;
-            let c1852: T = c1791 + c1851;
-            let c1853: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1743;
-            let c1854: T = c1847 * c1853;
-            let c1855: T = c1794 + c1854;
-            let c1856: T = c1741 * c1853;
-            let c1857: T = c1796 + c1856;
-            let c1858: T = c1743 * c1853;
-            let c1859: T = c1798 + c1858;
-            let c1860: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1744;
-            let c1861: T = c1847 * c1860;
-            let c1862: T = c1801 + c1861;
-            let c1863: T = c1741 * c1860;
-            let c1864: T = c1803 + c1863;
-            let c1865: T = c1743 * c1860;
-            let c1866: T = c1805 + c1865;
-            let c1867: T = c1744 * c1860;
-            let c1868: T = c1807 + c1867;
-            let c1869: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1745;
-            let c1870: T = c1847 * c1869;
-            let c1871: T = c1810 + c1870;
-            let c1872: T = c1741 * c1869;
-            let c1873: T = c1812 + c1872;
-            let c1874: T = c1743 * c1869;
-            let c1875: T = c1814 + c1874;
-            let c1876: T = c1744 * c1869;
-            let c1877: T = c1816 + c1876;
-            let c1878: T = c1745 * c1869;
-            let c1879: T = c1818 + c1878;
-            let c1880: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1748;
-            let c1881: T = c1847 * c1880;
-            let c1882: T = c1821 + c1881;
-            let c1883: T = c1741 * c1880;
-            let c1884: T = c1823 + c1883;
-            let c1885: T = c1743 * c1880;
-            let c1886: T = c1825 + c1885;
-            let c1887: T = c1744 * c1880;
-            let c1888: T = c1827 + c1887;
-            let c1889: T = c1745 * c1880;
-            let c1890: T = c1829 + c1889;
-            let c1891: T = c1748 * c1880;
-            let c1892: T = c1831 + c1891;
-            let c1893: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1751;
-            let c1894: T = c1847 * c1893;
-            let c1895: T = c1834 + c1894;
-            let c1896: T = c1741 * c1893;
-            let c1897: T = c1836 + c1896;
-            let c1898: T = c1743 * c1893;
-            let c1899: T = c1838 + c1898;
-            let c1900: T = c1744 * c1893;
-            let c1901: T = c1840 + c1900;
-            let c1902: T = c1745 * c1893;
-            let c1903: T = c1842 + c1902;
-            let c1904: T = c1748 * c1893;
-            let c1905: T = c1844 + c1904;
-            let c1906: T = c1751 * c1893;
-            let c1907: T = c1846 + c1906;
-            let c1908: T = self.jac[11usize][0usize];
-            let c1909: T = self.jac[11usize][1usize];
-            let c1910: T = self.jac[11usize][2usize];
-            let c1911: T = self.jac[11usize][3usize];
-            let c1912: T = self.jac[11usize][4usize];
-            let c1913: T = self.jac[11usize][5usize];
-            let c1914: T = self.obs[11usize][0usize];
-            let c1915: T = self.obs[11usize][1usize];
-            let c1917: T = reference.track[11usize][0usize];
-            let c1918: T = reference.track[11usize][1usize];
-            let c1920: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c1908;
+            let c1748: T = self.jac[10][4]
+                + (c1556 + T::constant(-0.13333333333333333) * c1717);
+            let c1751: T = self.jac[10][5]
+                + (c1559 + T::constant(0.13333333333333333) * c1717);
+            let c1786: T = self.obs[10][0] - reference.track[10][0];
+            let c1787: T = T::constant(20.0) * c1729;
+            let c1792: T = T::constant(20.0) * c1731;
+            let c1799: T = T::constant(20.0) * c1732;
+            let c1808: T = T::constant(20.0) * c1733;
+            let c1819: T = T::constant(20.0) * c1736;
+            let c1832: T = T::constant(20.0) * c1739;
+            let c1847: T = self.obs[10][1] - reference.track[10][1];
+            let c1848: T = T::constant(20.0) * c1741;
+            let c1853: T = T::constant(20.0) * c1743;
+            let c1860: T = T::constant(20.0) * c1744;
+            let c1869: T = T::constant(20.0) * c1745;
+            let c1880: T = T::constant(20.0) * c1748;
+            let c1893: T = T::constant(20.0) * c1751;
+            let c1908: T = self.jac[11][0];
+            let c1909: T = self.jac[11][1];
+            let c1920: T = T::constant(-0.01666666666666667) * c1908;
             let c1921: T = c1729 + c1920;
-            let c1922: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c1908;
+            let c1922: T = T::constant(0.01666666666666667) * c1908;
             let c1923: T = c1731 + c1922;
             let c1924: T = c1732 + c1920;
             let c1925: T = c1733 + c1922;
-            let c1926: T = <T as ::mpc_runtime::Scalar>::constant(-0.15) * c1908;
-            let c1927: T = c1736 + c1926;
-            let c1928: T = c1910 + c1927;
-            let c1929: T = <T as ::mpc_runtime::Scalar>::constant(0.15) * c1908;
-            let c1930: T = c1739 + c1929;
-            let c1931: T = c1911 + c1930;
-            let c1932: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c1909;
+            let c1928: T = self.jac[11][2] + (c1736 + T::constant(-0.15) * c1908);
+            let c1931: T = self.jac[11][3] + (c1739 + T::constant(0.15) * c1908);
+            let c1932: T = T::constant(-0.01666666666666667) * c1909;
             let c1933: T = c1741 + c1932;
-            let c1934: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c1909;
+            let c1934: T = T::constant(0.01666666666666667) * c1909;
             let c1935: T = c1743 + c1934;
             let c1936: T = c1744 + c1932;
             let c1937: T = c1745 + c1934;
-            let c1938: T = <T as ::mpc_runtime::Scalar>::constant(-0.15) * c1909;
-            let c1939: T = c1748 + c1938;
-            let c1940: T = c1912 + c1939;
-            let c1941: T = <T as ::mpc_runtime::Scalar>::constant(0.15) * c1909;
-            let c1942: T = c1751 + c1941;
-            let c1943: T = c1913 + c1942;
-            let c1978: T = c1914 - c1917;
-            let c1979: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1921;
-            let c1980: T = c1978 * c1979;
-            let c1981: T = c1850 + c1980;
-            let c1982: T = c1921 * c1979;
-            let c1983: T = c1852 + c1982;
-            let c1984: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1923;
-            let c1985: T = c1978 * c1984;
-            let c1986: T = c1855 + c1985;
-            let c1987: T = c1921 * c1984;
-            let c1988: T = c1857 + c1987;
-            let c1989: T = c1923 * c1984;
-            let c1990: T = c1859 + c1989;
-            let c1991: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1924;
-            let c1992: T = c1978 * c1991;
-            let c1993: T = c1862 + c1992;
-            let c1994: T = c1921 * c1991;
-            let c1995: T = c1864 + c1994;
-            let c1996: T = c1923 * c1991;
-            let c1997: T = c1866 + c1996;
-            let c1998: T = c1924 * c1991;
-            let c1999: T = c1868 + c1998;
-            let c2000: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1925;
-            let c2001: T = c1978 * c2000;
-            let c2002: T = c1871 + c2001;
-            let c2003: T = c1921 * c2000;
-            let c2004: T = c1873 + c2003;
-            let c2005: T = c1923 * c2000;
-            let c2006: T = c1875 + c2005;
-            let c2007: T = c1924 * c2000;
-            let c2008: T = c1877 + c2007;
-            let c2009: T = c1925 * c2000;
-            let c2010: T = c1879 + c2009;
-            let c2011: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1928;
-            let c2012: T = c1978 * c2011;
-            let c2013: T = c1882 + c2012;
-            let c2014: T = c1921 * c2011;
-            let c2015: T = c1884 + c2014;
-            let c2016: T = c1923 * c2011;
-            let c2017: T = c1886 + c2016;
-            let c2018: T = c1924 * c2011;
-            let c2019: T = c1888 + c2018;
-            let c2020: T = c1925 * c2011;
-            let c2021: T = c1890 + c2020;
-            let c2022: T = c1928 * c2011;
-            let c2023: T = c1892 + c2022;
-            let c2024: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1931;
-            let c2025: T = c1978 * c2024;
-            let c2026: T = c1895 + c2025;
-            let c2027: T = c1921 * c2024;
-            let c2028: T = c1897 + c2027;
-            let c2029: T = c1923 * c2024;
-            let c2030: T = c1899 + c2029;
-            let c2031: T = c1924 * c2024;
-            let c2032: T = c1901 + c2031;
-            let c2033: T = c1925 * c2024;
-            let c2034: T = c1903 + c2033;
-            let c2035: T = c1928 * c2024;
-            let c2036: T = c1905 + c2035;
-            let c2037: T = c1931 * c2024;
-            let c2038: T = c1907 + c2037;
-            let c2039: T = c1915 - c1918;
-            let c2040: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1933;
-            let c2041: T = c2039 * c2040;
-            let c2042: T = c1981 + c2041;
-            let c2043: T = c1933 * c2040;
-            let c2044: T = c1983 + c2043;
-            let c2045: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1935;
-            let c2046: T = c2039 * c2045;
-            let c2047: T = c1986 + c2046;
-            let c2048: T = c1933 * c2045;
-            let c2049: T = c1988 + c2048;
-            let c2050: T = c1935 * c2045;
-            let c2051: T = c1990 + c2050;
-            let c2052: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1936;
-            let c2053: T = c2039 * c2052;
-            let c2054: T = c1993 + c2053;
-            let c2055: T = c1933 * c2052;
-            let c2056: T = c1995 + c2055;
-            let c2057: T = c1935 * c2052;
-            let c2058: T = c1997 + c2057;
-            let c2059: T = c1936 * c2052;
-            let c2060: T = c1999 + c2059;
-            let c2061: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1937;
-            let c2062: T = c2039 * c2061;
-            let c2063: T = c2002 + c2062;
-            let c2064: T = c1933 * c2061;
-            let c2065: T = c2004 + c2064;
-            let c2066: T = c1935 * c2061;
-            let c2067: T = c2006 + c2066;
-            let c2068: T = c1936 * c2061;
-            let c2069: T = c2008 + c2068;
-            let c2070: T = c1937 * c2061;
-            let c2071: T = c2010 + c2070;
-            let c2072: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1940;
-            let c2073: T = c2039 * c2072;
-            let c2074: T = c2013 + c2073;
-            let c2075: T = c1933 * c2072;
-            let c2076: T = c2015 + c2075;
-            let c2077: T = c1935 * c2072;
-            let c2078: T = c2017 + c2077;
-            let c2079: T = c1936 * c2072;
-            let c2080: T = c2019 + c2079;
-            let c2081: T = c1937 * c2072;
-            let c2082: T = c2021 + c2081;
-            let c2083: T = c1940 * c2072;
-            let c2084: T = c2023 + c2083;
-            let c2085: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1943;
-            let c2086: T = c2039 * c2085;
-            let c2087: T = c2026 + c2086;
-            let c2088: T = c1933 * c2085;
-            let c2089: T = c2028 + c2088;
-            let c2090: T = c1935 * c2085;
-            let c2091: T = c2030 + c2090;
-            let c2092: T = c1936 * c2085;
-            let c2093: T = c2032 + c2092;
-            let c2094: T = c1937 * c2085;
-            let c2095: T = c2034 + c2094;
-            let c2096: T = c1940 * c2085;
-            let c2097: T = c2036 + c2096;
-            let c2098: T = c1943 * c2085;
-            let c2099: T = c2038 + c2098;
-            let c2100: T = self.jac[12usize][0usize];
-            let c2101: T = self.jac[12usize][1usize];
-            let c2102: T = self.jac[12usize][2usize];
-            let c2103: T = self.jac[12usize][3usize];
-            let c2104: T = self.jac[12usize][4usize];
-            let c2105: T = self.jac[12usize][5usize];
-            let c2106: T = self.obs[12usize][0usize];
-            let c2107: T = self.obs[12usize][1usize];
-            let c2109: T = reference.track[12usize][0usize];
-            let c2110: T = reference.track[12usize][1usize];
-            let c2112: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c2100;
+            let c1940: T = self.jac[11][4] + (c1748 + T::constant(-0.15) * c1909);
+            let c1943: T = self.jac[11][5] + (c1751 + T::constant(0.15) * c1909);
+            let c1978: T = self.obs[11][0] - reference.track[11][0];
+            let c1979: T = T::constant(20.0) * c1921;
+            let c1984: T = T::constant(20.0) * c1923;
+            let c1991: T = T::constant(20.0) * c1924;
+            let c2000: T = T::constant(20.0) * c1925;
+            let c2011: T = T::constant(20.0) * c1928;
+            let c2024: T = T::constant(20.0) * c1931;
+            let c2039: T = self.obs[11][1] - reference.track[11][1];
+            let c2040: T = T::constant(20.0) * c1933;
+            let c2045: T = T::constant(20.0) * c1935;
+            let c2052: T = T::constant(20.0) * c1936;
+            let c2061: T = T::constant(20.0) * c1937;
+            let c2072: T = T::constant(20.0) * c1940;
+            let c2085: T = T::constant(20.0) * c1943;
+            let c2100: T = self.jac[12][0];
+            let c2101: T = self.jac[12][1];
+            let c2112: T = T::constant(-0.01666666666666667) * c2100;
             let c2113: T = c1921 + c2112;
-            let c2114: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c2100;
+            let c2114: T = T::constant(0.01666666666666667) * c2100;
             let c2115: T = c1923 + c2114;
             let c2116: T = c1924 + c2112;
             let c2117: T = c1925 + c2114;
-            let c2118: T = <T as ::mpc_runtime::Scalar>::constant(-0.16666666666666666)
-                * c2100;
-            let c2119: T = c1928 + c2118;
-            let c2120: T = c2102 + c2119;
-            let c2121: T = <T as ::mpc_runtime::Scalar>::constant(0.16666666666666666)
-                * c2100;
-            let c2122: T = c1931 + c2121;
-            let c2123: T = c2103 + c2122;
-            let c2124: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c2101;
+            let c2120: T = self.jac[12][2]
+                + (c1928 + T::constant(-0.16666666666666666) * c2100);
+            let c2123: T = self.jac[12][3]
+                + (c1931 + T::constant(0.16666666666666666) * c2100);
+            let c2124: T = T::constant(-0.01666666666666667) * c2101;
             let c2125: T = c1933 + c2124;
-            let c2126: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c2101;
+            let c2126: T = T::constant(0.01666666666666667) * c2101;
             let c2127: T = c1935 + c2126;
             let c2128: T = c1936 + c2124;
             let c2129: T = c1937 + c2126;
-            let c2130: T = <T as ::mpc_runtime::Scalar>::constant(-0.16666666666666666)
-                * c2101;
-            let c2131: T = c1940 + c2130;
-            let c2132: T = c2104 + c2131;
-            let c2133: T = <T as ::mpc_runtime::Scalar>::constant(0.16666666666666666)
-                * c2101;
-            let c2134: T = c1943 + c2133;
-            let c2135: T = c2105 + c2134;
-            let c2170: T = c2106 - c2109;
-            let c2171: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2113;
-            let c2172: T = c2170 * c2171;
-            let c2173: T = c2042 + c2172;
-            let c2174: T = c2113 * c2171;
-            let c2175: T = c2044 + c2174;
-            let c2176: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2115;
-            let c2177: T = c2170 * c2176;
-            let c2178: T = c2047 + c2177;
-            let c2179: T = c2113 * c2176;
-            let c2180: T = c2049 + c2179;
-            let c2181: T = c2115 * c2176;
-            let c2182: T = c2051 + c2181;
-            let c2183: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2116;
-            let c2184: T = c2170 * c2183;
-            let c2185: T = c2054 + c2184;
-            let c2186: T = c2113 * c2183;
-            let c2187: T = c2056 + c2186;
-            let c2188: T = c2115 * c2183;
-            let c2189: T = c2058 + c2188;
-            let c2190: T = c2116 * c2183;
-            let c2191: T = c2060 + c2190;
-            let c2192: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2117;
-            let c2193: T = c2170 * c2192;
-            let c2194: T = c2063 + c2193;
-            let c2195: T = c2113 * c2192;
-            let c2196: T = c2065 + c2195;
-            let c2197: T = c2115 * c2192;
-            let c2198: T = c2067 + c2197;
-            let c2199: T = c2116 * c2192;
-            let c2200: T = c2069 + c2199;
-            let c2201: T = c2117 * c2192;
-            let c2202: T = c2071 + c2201;
-            let c2203: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2120;
-            let c2204: T = c2170 * c2203;
-            let c2205: T = c2074 + c2204;
-            let c2206: T = c2113 * c2203;
-            let c2207: T = c2076 + c2206;
-            let c2208: T = c2115 * c2203;
-            let c2209: T = c2078 + c2208;
-            let c2210: T = c2116 * c2203;
-            let c2211: T = c2080 + c2210;
-            let c2212: T = c2117 * c2203;
-            let c2213: T = c2082 + c2212;
-            let c2214: T = c2120 * c2203;
-            let c2215: T = c2084 + c2214;
-            let c2216: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2123;
-            let c2217: T = c2170 * c2216;
-            let c2218: T = c2087 + c2217;
-            let c2219: T = c2113 * c2216;
-            let c2220: T = c2089 + c2219;
-            let c2221: T = c2115 * c2216;
-            let c2222: T = c2091 + c2221;
-            let c2223: T = c2116 * c2216;
-            let c2224: T = c2093 + c2223;
-            let c2225: T = c2117 * c2216;
-            let c2226: T = c2095 + c2225;
-            let c2227: T = c2120 * c2216;
-            let c2228: T = c2097 + c2227;
-            let c2229: T = c2123 * c2216;
-            let c2230: T = c2099 + c2229;
-            let c2231: T = c2107 - c2110;
-            let c2232: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2125;
-            let c2233: T = c2231 * c2232;
-            let c2234: T = c2173 + c2233;
-            let c2235: T = c2125 * c2232;
-            let c2236: T = c2175 + c2235;
-            let c2237: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2127;
-            let c2238: T = c2231 * c2237;
-            let c2239: T = c2178 + c2238;
-            let c2240: T = c2125 * c2237;
-            let c2241: T = c2180 + c2240;
-            let c2242: T = c2127 * c2237;
-            let c2243: T = c2182 + c2242;
-            let c2244: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2128;
-            let c2245: T = c2231 * c2244;
-            let c2246: T = c2185 + c2245;
-            let c2247: T = c2125 * c2244;
-            let c2248: T = c2187 + c2247;
-            let c2249: T = c2127 * c2244;
-            let c2250: T = c2189 + c2249;
-            let c2251: T = c2128 * c2244;
-            let c2252: T = c2191 + c2251;
-            let c2253: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2129;
-            let c2254: T = c2231 * c2253;
-            let c2255: T = c2194 + c2254;
-            let c2256: T = c2125 * c2253;
-            let c2257: T = c2196 + c2256;
-            let c2258: T = c2127 * c2253;
-            let c2259: T = c2198 + c2258;
-            let c2260: T = c2128 * c2253;
-            let c2261: T = c2200 + c2260;
-            let c2262: T = c2129 * c2253;
-            let c2263: T = c2202 + c2262;
-            let c2264: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2132;
-            let c2265: T = c2231 * c2264;
-            let c2266: T = c2205 + c2265;
-            let c2267: T = c2125 * c2264;
-            let c2268: T = c2207 + c2267;
-            let c2269: T = c2127 * c2264;
-            let c2270: T = c2209 + c2269;
-            let c2271: T = c2128 * c2264;
-            let c2272: T = c2211 + c2271;
-            let c2273: T = c2129 * c2264;
-            let c2274: T = c2213 + c2273;
-            let c2275: T = c2132 * c2264;
-            let c2276: T = c2215 + c2275;
-            let c2277: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2135;
-            let c2278: T = c2231 * c2277;
-            let c2279: T = c2218 + c2278;
-            let c2280: T = c2125 * c2277;
-            let c2281: T = c2220 + c2280;
-            let c2282: T = c2127 * c2277;
-            let c2283: T = c2222 + c2282;
-            let c2284: T = c2128 * c2277;
-            let c2285: T = c2224 + c2284;
-            let c2286: T = c2129 * c2277;
-            let c2287: T = c2226 + c2286;
-            let c2288: T = c2132 * c2277;
-            let c2289: T = c2228 + c2288;
-            let c2290: T = c2135 * c2277;
-            let c2291: T = c2230 + c2290;
-            let c2292: T = self.jac[13usize][0usize];
-            let c2293: T = self.jac[13usize][1usize];
-            let c2294: T = self.jac[13usize][2usize];
-            let c2295: T = self.jac[13usize][3usize];
-            let c2296: T = self.jac[13usize][4usize];
-            let c2297: T = self.jac[13usize][5usize];
-            let c2298: T = self.obs[13usize][0usize];
-            let c2299: T = self.obs[13usize][1usize];
-            let c2301: T = reference.track[13usize][0usize];
-            let c2302: T = reference.track[13usize][1usize];
-            let c2304: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c2292;
+            let c2132: T = self.jac[12][4]
+                + (c1940 + T::constant(-0.16666666666666666) * c2101);
+            let c2135: T = self.jac[12][5]
+                + (c1943 + T::constant(0.16666666666666666) * c2101);
+            let c2170: T = self.obs[12][0] - reference.track[12][0];
+            let c2171: T = T::constant(20.0) * c2113;
+            let c2176: T = T::constant(20.0) * c2115;
+            let c2183: T = T::constant(20.0) * c2116;
+            let c2192: T = T::constant(20.0) * c2117;
+            let c2203: T = T::constant(20.0) * c2120;
+            let c2216: T = T::constant(20.0) * c2123;
+            let c2231: T = self.obs[12][1] - reference.track[12][1];
+            let c2232: T = T::constant(20.0) * c2125;
+            let c2237: T = T::constant(20.0) * c2127;
+            let c2244: T = T::constant(20.0) * c2128;
+            let c2253: T = T::constant(20.0) * c2129;
+            let c2264: T = T::constant(20.0) * c2132;
+            let c2277: T = T::constant(20.0) * c2135;
+            let c2292: T = self.jac[13][0];
+            let c2293: T = self.jac[13][1];
+            let c2304: T = T::constant(-0.01666666666666667) * c2292;
             let c2305: T = c2113 + c2304;
-            let c2306: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c2292;
+            let c2306: T = T::constant(0.01666666666666667) * c2292;
             let c2307: T = c2115 + c2306;
             let c2308: T = c2116 + c2304;
             let c2309: T = c2117 + c2306;
-            let c2310: T = <T as ::mpc_runtime::Scalar>::constant(-0.18333333333333332)
-                * c2292;
-            let c2311: T = c2120 + c2310;
-            let c2312: T = c2294 + c2311;
-            let c2313: T = <T as ::mpc_runtime::Scalar>::constant(0.18333333333333332)
-                * c2292;
-            let c2314: T = c2123 + c2313;
-            let c2315: T = c2295 + c2314;
-            let c2316: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c2293;
+            let c2312: T = self.jac[13][2]
+                + (c2120 + T::constant(-0.18333333333333332) * c2292);
+            let c2315: T = self.jac[13][3]
+                + (c2123 + T::constant(0.18333333333333332) * c2292);
+            let c2316: T = T::constant(-0.01666666666666667) * c2293;
             let c2317: T = c2125 + c2316;
-            let c2318: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c2293;
+            let c2318: T = T::constant(0.01666666666666667) * c2293;
             let c2319: T = c2127 + c2318;
             let c2320: T = c2128 + c2316;
             let c2321: T = c2129 + c2318;
-            let c2322: T = <T as ::mpc_runtime::Scalar>::constant(-0.18333333333333332)
-                * c2293;
-            let c2323: T = c2132 + c2322;
-            let c2324: T = c2296 + c2323;
-            let c2325: T = <T as ::mpc_runtime::Scalar>::constant(0.18333333333333332)
-                * c2293;
-            let c2326: T = c2135 + c2325;
-            let c2327: T = c2297 + c2326;
-            let c2362: T = c2298 - c2301;
-            let c2363: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2305;
-            let c2364: T = c2362 * c2363;
-            let c2365: T = c2234 + c2364;
-            let c2366: T = c2305 * c2363;
-            let c2367: T = c2236 + c2366;
-            let c2368: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2307;
-            let c2369: T = c2362 * c2368;
-            let c2370: T = c2239 + c2369;
-            let c2371: T = c2305 * c2368;
-            let c2372: T = c2241 + c2371;
-            let c2373: T = c2307 * c2368;
-            let c2374: T = c2243 + c2373;
-            let c2375: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2308;
-            let c2376: T = c2362 * c2375;
-            let c2377: T = c2246 + c2376;
-            let c2378: T = c2305 * c2375;
-            let c2379: T = c2248 + c2378;
-            let c2380: T = c2307 * c2375;
-            let c2381: T = c2250 + c2380;
-            let c2382: T = c2308 * c2375;
-            let c2383: T = c2252 + c2382;
-            let c2384: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2309;
-            let c2385: T = c2362 * c2384;
-            let c2386: T = c2255 + c2385;
-            let c2387: T = c2305 * c2384;
-            let c2388: T = c2257 + c2387;
-            let c2389: T = c2307 * c2384;
-            let c2390: T = c2259 + c2389;
-            let c2391: T = c2308 * c2384;
-            let c2392: T = c2261 + c2391;
-            let c2393: T = c2309 * c2384;
-            let c2394: T = c2263 + c2393;
-            let c2395: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2312;
-            let c2396: T = c2362 * c2395;
-            let c2397: T = c2266 + c2396;
-            let c2398: T = c2305 * c2395;
-            let c2399: T = c2268 + c2398;
-            let c2400: T = c2307 * c2395;
-            let c2401: T = c2270 + c2400;
-            let c2402: T = c2308 * c2395;
-            let c2403: T = c2272 + c2402;
-            let c2404: T = c2309 * c2395;
-            let c2405: T = c2274 + c2404;
-            let c2406: T = c2312 * c2395;
-            let c2407: T = c2276 + c2406;
-            let c2408: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2315;
-            let c2409: T = c2362 * c2408;
-            let c2410: T = c2279 + c2409;
-            let c2411: T = c2305 * c2408;
-            let c2412: T = c2281 + c2411;
-            let c2413: T = c2307 * c2408;
-            let c2414: T = c2283 + c2413;
-            let c2415: T = c2308 * c2408;
-            let c2416: T = c2285 + c2415;
-            let c2417: T = c2309 * c2408;
-            let c2418: T = c2287 + c2417;
-            let c2419: T = c2312 * c2408;
-            let c2420: T = c2289 + c2419;
-            let c2421: T = c2315 * c2408;
-            let c2422: T = c2291 + c2421;
-            let c2423: T = c2299 - c2302;
-            let c2424: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2317;
-            let c2425: T = c2423 * c2424;
-            let c2426: T = c2365 + c2425;
-            let c2427: T = c2317 * c2424;
-            let c2428: T = c2367 + c2427;
-            let c2429: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2319;
-            let c2430: T = c2423 * c2429;
-            let c2431: T = c2370 + c2430;
-            let c2432: T = c2317 * c2429;
-            let c2433: T = c2372 + c2432;
-            let c2434: T = c2319 * c2429;
-            let c2435: T = c2374 + c2434;
-            let c2436: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2320;
-            let c2437: T = c2423 * c2436;
-            let c2438: T = c2377 + c2437;
-            let c2439: T = c2317 * c2436;
-            let c2440: T = c2379 + c2439;
-            let c2441: T = c2319 * c2436;
-            let c2442: T = c2381 + c2441;
-            let c2443: T = c2320 * c2436;
-            let c2444: T = c2383 + c2443;
-            let c2445: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2321;
-            let c2446: T = c2423 * c2445;
-            let c2447: T = c2386 + c2446;
-            let c2448: T = c2317 * c2445;
-            let c2449: T = c2388 + c2448;
-            let c2450: T = c2319 * c2445;
-            let c2451: T = c2390 + c2450;
-            let c2452: T = c2320 * c2445;
-            let c2453: T = c2392 + c2452;
-            let c2454: T = c2321 * c2445;
-            let c2455: T = c2394 + c2454;
-            let c2456: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2324;
-            let c2457: T = c2423 * c2456;
-            let c2458: T = c2397 + c2457;
-            let c2459: T = c2317 * c2456;
-            let c2460: T = c2399 + c2459;
-            let c2461: T = c2319 * c2456;
-            let c2462: T = c2401 + c2461;
-            let c2463: T = c2320 * c2456;
-            let c2464: T = c2403 + c2463;
-            let c2465: T = c2321 * c2456;
-            let c2466: T = c2405 + c2465;
-            let c2467: T = c2324 * c2456;
-            let c2468: T = c2407 + c2467;
-            let c2469: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2327;
-            let c2470: T = c2423 * c2469;
-            let c2471: T = c2410 + c2470;
-            let c2472: T = c2317 * c2469;
-            let c2473: T = c2412 + c2472;
-            let c2474: T = c2319 * c2469;
-            let c2475: T = c2414 + c2474;
-            let c2476: T = c2320 * c2469;
-            let c2477: T = c2416 + c2476;
-            let c2478: T = c2321 * c2469;
-            let c2479: T = c2418 + c2478;
-            let c2480: T = c2324 * c2469;
-            let c2481: T = c2420 + c2480;
-            let c2482: T = c2327 * c2469;
-            let c2483: T = c2422 + c2482;
-            let c2484: T = self.jac[14usize][0usize];
-            let c2485: T = self.jac[14usize][1usize];
-            let c2486: T = self.jac[14usize][2usize];
-            let c2487: T = self.jac[14usize][3usize];
-            let c2488: T = self.jac[14usize][4usize];
-            let c2489: T = self.jac[14usize][5usize];
-            let c2490: T = self.obs[14usize][0usize];
-            let c2491: T = self.obs[14usize][1usize];
-            let c2493: T = reference.track[14usize][0usize];
-            let c2494: T = reference.track[14usize][1usize];
-            let c2496: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c2484;
+            let c2324: T = self.jac[13][4]
+                + (c2132 + T::constant(-0.18333333333333332) * c2293);
+            let c2327: T = self.jac[13][5]
+                + (c2135 + T::constant(0.18333333333333332) * c2293);
+            let c2362: T = self.obs[13][0] - reference.track[13][0];
+            let c2363: T = T::constant(20.0) * c2305;
+            let c2368: T = T::constant(20.0) * c2307;
+            let c2375: T = T::constant(20.0) * c2308;
+            let c2384: T = T::constant(20.0) * c2309;
+            let c2395: T = T::constant(20.0) * c2312;
+            let c2408: T = T::constant(20.0) * c2315;
+            let c2423: T = self.obs[13][1] - reference.track[13][1];
+            let c2424: T = T::constant(20.0) * c2317;
+            let c2429: T = T::constant(20.0) * c2319;
+            let c2436: T = T::constant(20.0) * c2320;
+            let c2445: T = T::constant(20.0) * c2321;
+            let c2456: T = T::constant(20.0) * c2324;
+            let c2469: T = T::constant(20.0) * c2327;
+            let c2484: T = self.jac[14][0];
+            let c2485: T = self.jac[14][1];
+            let c2496: T = T::constant(-0.01666666666666667) * c2484;
             let c2497: T = c2305 + c2496;
-            let c2498: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c2484;
+            let c2498: T = T::constant(0.01666666666666667) * c2484;
             let c2499: T = c2307 + c2498;
             let c2500: T = c2308 + c2496;
             let c2501: T = c2309 + c2498;
-            let c2502: T = <T as ::mpc_runtime::Scalar>::constant(-0.19999999999999998)
-                * c2484;
-            let c2503: T = c2312 + c2502;
-            let c2504: T = c2486 + c2503;
-            let c2505: T = <T as ::mpc_runtime::Scalar>::constant(0.19999999999999998)
-                * c2484;
-            let c2506: T = c2315 + c2505;
-            let c2507: T = c2487 + c2506;
-            let c2508: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c2485;
+            let c2504: T = self.jac[14][2]
+                + (c2312 + T::constant(-0.19999999999999998) * c2484);
+            let c2507: T = self.jac[14][3]
+                + (c2315 + T::constant(0.19999999999999998) * c2484);
+            let c2508: T = T::constant(-0.01666666666666667) * c2485;
             let c2509: T = c2317 + c2508;
-            let c2510: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c2485;
+            let c2510: T = T::constant(0.01666666666666667) * c2485;
             let c2511: T = c2319 + c2510;
             let c2512: T = c2320 + c2508;
             let c2513: T = c2321 + c2510;
-            let c2514: T = <T as ::mpc_runtime::Scalar>::constant(-0.19999999999999998)
-                * c2485;
-            let c2515: T = c2324 + c2514;
-            let c2516: T = c2488 + c2515;
-            let c2517: T = <T as ::mpc_runtime::Scalar>::constant(0.19999999999999998)
-                * c2485;
-            let c2518: T = c2327 + c2517;
-            let c2519: T = c2489 + c2518;
-            let c2554: T = c2490 - c2493;
-            let c2555: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2497;
-            let c2556: T = c2554 * c2555;
-            let c2557: T = c2426 + c2556;
-            let c2558: T = c2497 * c2555;
-            let c2559: T = c2428 + c2558;
-            let c2560: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2499;
-            let c2561: T = c2554 * c2560;
-            let c2562: T = c2431 + c2561;
-            let c2563: T = c2497 * c2560;
-            let c2564: T = c2433 + c2563;
-            let c2565: T = c2499 * c2560;
-            let c2566: T = c2435 + c2565;
-            let c2567: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2500;
-            let c2568: T = c2554 * c2567;
-            let c2569: T = c2438 + c2568;
-            let c2570: T = c2497 * c2567;
-            let c2571: T = c2440 + c2570;
-            let c2572: T = c2499 * c2567;
-            let c2573: T = c2442 + c2572;
-            let c2574: T = c2500 * c2567;
-            let c2575: T = c2444 + c2574;
-            let c2576: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2501;
-            let c2577: T = c2554 * c2576;
-            let c2578: T = c2447 + c2577;
-            let c2579: T = c2497 * c2576;
-            let c2580: T = c2449 + c2579;
-            let c2581: T = c2499 * c2576;
-            let c2582: T = c2451 + c2581;
-            let c2583: T = c2500 * c2576;
-            let c2584: T = c2453 + c2583;
-            let c2585: T = c2501 * c2576;
-            let c2586: T = c2455 + c2585;
-            let c2587: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2504;
-            let c2588: T = c2554 * c2587;
-            let c2589: T = c2458 + c2588;
-            let c2590: T = c2497 * c2587;
-            let c2591: T = c2460 + c2590;
-            let c2592: T = c2499 * c2587;
-            let c2593: T = c2462 + c2592;
-            let c2594: T = c2500 * c2587;
-            let c2595: T = c2464 + c2594;
-            let c2596: T = c2501 * c2587;
-            let c2597: T = c2466 + c2596;
-            let c2598: T = c2504 * c2587;
-            let c2599: T = c2468 + c2598;
-            let c2600: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2507;
-            let c2601: T = c2554 * c2600;
-            let c2602: T = c2471 + c2601;
-            let c2603: T = c2497 * c2600;
-            let c2604: T = c2473 + c2603;
-            let c2605: T = c2499 * c2600;
-            let c2606: T = c2475 + c2605;
-            let c2607: T = c2500 * c2600;
-            let c2608: T = c2477 + c2607;
-            let c2609: T = c2501 * c2600;
-            let c2610: T = c2479 + c2609;
-            let c2611: T = c2504 * c2600;
-            let c2612: T = c2481 + c2611;
-            let c2613: T = c2507 * c2600;
-            let c2614: T = c2483 + c2613;
-            let c2615: T = c2491 - c2494;
-            let c2616: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2509;
-            let c2617: T = c2615 * c2616;
-            let c2618: T = c2557 + c2617;
-            let c2619: T = c2509 * c2616;
-            let c2620: T = c2559 + c2619;
-            let c2621: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2511;
-            let c2622: T = c2615 * c2621;
-            let c2623: T = c2562 + c2622;
-            let c2624: T = c2509 * c2621;
-            let c2625: T = c2564 + c2624;
-            let c2626: T = c2511 * c2621;
-            let c2627: T = c2566 + c2626;
-            let c2628: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2512;
-            let c2629: T = c2615 * c2628;
-            let c2630: T = c2569 + c2629;
-            let c2631: T = c2509 * c2628;
-            let c2632: T = c2571 + c2631;
-            let c2633: T = c2511 * c2628;
-            let c2634: T = c2573 + c2633;
-            let c2635: T = c2512 * c2628;
-            let c2636: T = c2575 + c2635;
-            let c2637: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2513;
-            let c2638: T = c2615 * c2637;
-            let c2639: T = c2578 + c2638;
-            let c2640: T = c2509 * c2637;
-            let c2641: T = c2580 + c2640;
-            let c2642: T = c2511 * c2637;
-            let c2643: T = c2582 + c2642;
-            let c2644: T = c2512 * c2637;
-            let c2645: T = c2584 + c2644;
-            let c2646: T = c2513 * c2637;
-            let c2647: T = c2586 + c2646;
-            let c2648: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2516;
-            let c2649: T = c2615 * c2648;
-            let c2650: T = c2589 + c2649;
-            let c2651: T = c2509 * c2648;
-            let c2652: T = c2591 + c2651;
-            let c2653: T = c2511 * c2648;
-            let c2654: T = c2593 + c2653;
-            let c2655: T = c2512 * c2648;
-            let c2656: T = c2595 + c2655;
-            let c2657: T = c2513 * c2648;
-            let c2658: T = c2597 + c2657;
-            let c2659: T = c2516 * c2648;
-            let c2660: T = c2599 + c2659;
-            let c2661: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2519;
-            let c2662: T = c2615 * c2661;
-            let c2663: T = c2602 + c2662;
-            let c2664: T = c2509 * c2661;
-            let c2665: T = c2604 + c2664;
-            let c2666: T = c2511 * c2661;
-            let c2667: T = c2606 + c2666;
-            let c2668: T = c2512 * c2661;
-            let c2669: T = c2608 + c2668;
-            let c2670: T = c2513 * c2661;
-            let c2671: T = c2610 + c2670;
-            let c2672: T = c2516 * c2661;
-            let c2673: T = c2612 + c2672;
-            let c2674: T = c2519 * c2661;
-            let c2675: T = c2614 + c2674;
-            let c2676: T = self.jac[15usize][0usize];
-            let c2677: T = self.jac[15usize][1usize];
-            let c2678: T = self.jac[15usize][2usize];
-            let c2679: T = self.jac[15usize][3usize];
-            let c2680: T = self.jac[15usize][4usize];
-            let c2681: T = self.jac[15usize][5usize];
-            let c2682: T = self.obs[15usize][0usize];
-            let c2683: T = self.obs[15usize][1usize];
-            let c2685: T = reference.track[15usize][0usize];
-            let c2686: T = reference.track[15usize][1usize];
-            let c2688: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c2676;
+            let c2516: T = self.jac[14][4]
+                + (c2324 + T::constant(-0.19999999999999998) * c2485);
+            let c2519: T = self.jac[14][5]
+                + (c2327 + T::constant(0.19999999999999998) * c2485);
+            let c2554: T = self.obs[14][0] - reference.track[14][0];
+            let c2555: T = T::constant(20.0) * c2497;
+            let c2560: T = T::constant(20.0) * c2499;
+            let c2567: T = T::constant(20.0) * c2500;
+            let c2576: T = T::constant(20.0) * c2501;
+            let c2587: T = T::constant(20.0) * c2504;
+            let c2600: T = T::constant(20.0) * c2507;
+            let c2615: T = self.obs[14][1] - reference.track[14][1];
+            let c2616: T = T::constant(20.0) * c2509;
+            let c2621: T = T::constant(20.0) * c2511;
+            let c2628: T = T::constant(20.0) * c2512;
+            let c2637: T = T::constant(20.0) * c2513;
+            let c2648: T = T::constant(20.0) * c2516;
+            let c2661: T = T::constant(20.0) * c2519;
+            let c2676: T = self.jac[15][0];
+            let c2677: T = self.jac[15][1];
+            let c2688: T = T::constant(-0.01666666666666667) * c2676;
             let c2689: T = c2497 + c2688;
-            let c2690: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c2676;
+            let c2690: T = T::constant(0.01666666666666667) * c2676;
             let c2691: T = c2499 + c2690;
             let c2692: T = c2500 + c2688;
             let c2693: T = c2501 + c2690;
-            let c2694: T = <T as ::mpc_runtime::Scalar>::constant(-0.21666666666666665)
-                * c2676;
-            let c2695: T = c2504 + c2694;
-            let c2696: T = c2678 + c2695;
-            let c2697: T = <T as ::mpc_runtime::Scalar>::constant(0.21666666666666665)
-                * c2676;
-            let c2698: T = c2507 + c2697;
-            let c2699: T = c2679 + c2698;
-            let c2700: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c2677;
+            let c2696: T = self.jac[15][2]
+                + (c2504 + T::constant(-0.21666666666666665) * c2676);
+            let c2699: T = self.jac[15][3]
+                + (c2507 + T::constant(0.21666666666666665) * c2676);
+            let c2700: T = T::constant(-0.01666666666666667) * c2677;
             let c2701: T = c2509 + c2700;
-            let c2702: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c2677;
+            let c2702: T = T::constant(0.01666666666666667) * c2677;
             let c2703: T = c2511 + c2702;
             let c2704: T = c2512 + c2700;
             let c2705: T = c2513 + c2702;
-            let c2706: T = <T as ::mpc_runtime::Scalar>::constant(-0.21666666666666665)
-                * c2677;
-            let c2707: T = c2516 + c2706;
-            let c2708: T = c2680 + c2707;
-            let c2709: T = <T as ::mpc_runtime::Scalar>::constant(0.21666666666666665)
-                * c2677;
-            let c2710: T = c2519 + c2709;
-            let c2711: T = c2681 + c2710;
-            let c2746: T = c2682 - c2685;
-            let c2747: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2689;
-            let c2748: T = c2746 * c2747;
-            let c2749: T = c2618 + c2748;
-            let c2750: T = c2689 * c2747;
-            let c2751: T = c2620 + c2750;
-            let c2752: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2691;
-            let c2753: T = c2746 * c2752;
-            let c2754: T = c2623 + c2753;
-            let c2755: T = c2689 * c2752;
-            let c2756: T = c2625 + c2755;
-            let c2757: T = c2691 * c2752;
-            let c2758: T = c2627 + c2757;
-            let c2759: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2692;
-            let c2760: T = c2746 * c2759;
-            let c2761: T = c2630 + c2760;
-            let c2762: T = c2689 * c2759;
-            let c2763: T = c2632 + c2762;
-            let c2764: T = c2691 * c2759;
-            let c2765: T = c2634 + c2764;
-            let c2766: T = c2692 * c2759;
-            let c2767: T = c2636 + c2766;
-            let c2768: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2693;
-            let c2769: T = c2746 * c2768;
-            let c2770: T = c2639 + c2769;
-            let c2771: T = c2689 * c2768;
-            let c2772: T = c2641 + c2771;
-            let c2773: T = c2691 * c2768;
-            let c2774: T = c2643 + c2773;
-            let c2775: T = c2692 * c2768;
-            let c2776: T = c2645 + c2775;
-            let c2777: T = c2693 * c2768;
-            let c2778: T = c2647 + c2777;
-            let c2779: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2696;
-            let c2780: T = c2746 * c2779;
-            let c2781: T = c2650 + c2780;
-            let c2782: T = c2689 * c2779;
-            let c2783: T = c2652 + c2782;
-            let c2784: T = c2691 * c2779;
-            let c2785: T = c2654 + c2784;
-            let c2786: T = c2692 * c2779;
-            let c2787: T = c2656 + c2786;
-            let c2788: T = c2693 * c2779;
-            let c2789: T = c2658 + c2788;
-            let c2790: T = c2696 * c2779;
-            let c2791: T = c2660 + c2790;
-            let c2792: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2699;
-            let c2793: T = c2746 * c2792;
-            let c2794: T = c2663 + c2793;
-            let c2795: T = c2689 * c2792;
-            let c2796: T = c2665 + c2795;
-            let c2797: T = c2691 * c2792;
-            let c2798: T = c2667 + c2797;
-            let c2799: T = c2692 * c2792;
-            let c2800: T = c2669 + c2799;
-            let c2801: T = c2693 * c2792;
-            let c2802: T = c2671 + c2801;
-            let c2803: T = c2696 * c2792;
-            let c2804: T = c2673 + c2803;
-            let c2805: T = c2699 * c2792;
-            let c2806: T = c2675 + c2805;
-            let c2807: T = c2683 - c2686;
-            let c2808: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2701;
-            let c2809: T = c2807 * c2808;
-            let c2810: T = c2749 + c2809;
-            let c2811: T = c2701 * c2808;
-            let c2812: T = c2751 + c2811;
-            let c2813: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2703;
-            let c2814: T = c2807 * c2813;
-            let c2815: T = c2754 + c2814;
-            let c2816: T = c2701 * c2813;
-            let c2817: T = c2756 + c2816;
-            let c2818: T = c2703 * c2813;
-            let c2819: T = c2758 + c2818;
-            let c2820: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2704;
-            let c2821: T = c2807 * c2820;
-            let c2822: T = c2761 + c2821;
-            let c2823: T = c2701 * c2820;
-            let c2824: T = c2763 + c2823;
-            let c2825: T = c2703 * c2820;
-            let c2826: T = c2765 + c2825;
-            let c2827: T = c2704 * c2820;
-            let c2828: T = c2767 + c2827;
-            let c2829: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2705;
-            let c2830: T = c2807 * c2829;
-            let c2831: T = c2770 + c2830;
-            let c2832: T = c2701 * c2829;
-            let c2833: T = c2772 + c2832;
-            let c2834: T = c2703 * c2829;
-            let c2835: T = c2774 + c2834;
-            let c2836: T = c2704 * c2829;
-            let c2837: T = c2776 + c2836;
-            let c2838: T = c2705 * c2829;
-            let c2839: T = c2778 + c2838;
-            let c2840: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2708;
-            let c2841: T = c2807 * c2840;
-            let c2842: T = c2781 + c2841;
-            let c2843: T = c2701 * c2840;
-            let c2844: T = c2783 + c2843;
-            let c2845: T = c2703 * c2840;
-            let c2846: T = c2785 + c2845;
-            let c2847: T = c2704 * c2840;
-            let c2848: T = c2787 + c2847;
-            let c2849: T = c2705 * c2840;
-            let c2850: T = c2789 + c2849;
-            let c2851: T = c2708 * c2840;
-            let c2852: T = c2791 + c2851;
-            let c2853: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2711;
-            let c2854: T = c2807 * c2853;
-            let c2855: T = c2794 + c2854;
-            let c2856: T = c2701 * c2853;
-            let c2857: T = c2796 + c2856;
-            let c2858: T = c2703 * c2853;
-            let c2859: T = c2798 + c2858;
-            let c2860: T = c2704 * c2853;
-            let c2861: T = c2800 + c2860;
-            let c2862: T = c2705 * c2853;
-            let c2863: T = c2802 + c2862;
-            let c2864: T = c2708 * c2853;
-            let c2865: T = c2804 + c2864;
-            let c2866: T = c2711 * c2853;
-            let c2867: T = c2806 + c2866;
-            let c2868: T = self.jac[16usize][0usize];
-            let c2869: T = self.jac[16usize][1usize];
-            let c2870: T = self.jac[16usize][2usize];
-            let c2871: T = self.jac[16usize][3usize];
-            let c2872: T = self.jac[16usize][4usize];
-            let c2873: T = self.jac[16usize][5usize];
-            let c2874: T = self.obs[16usize][0usize];
-            let c2875: T = self.obs[16usize][1usize];
-            let c2877: T = reference.track[16usize][0usize];
-            let c2878: T = reference.track[16usize][1usize];
-            let c2880: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c2868;
+            let c2708: T = self.jac[15][4]
+                + (c2516 + T::constant(-0.21666666666666665) * c2677);
+            let c2711: T = self.jac[15][5]
+                + (c2519 + T::constant(0.21666666666666665) * c2677);
+            let c2746: T = self.obs[15][0] - reference.track[15][0];
+            let c2747: T = T::constant(20.0) * c2689;
+            let c2752: T = T::constant(20.0) * c2691;
+            let c2759: T = T::constant(20.0) * c2692;
+            let c2768: T = T::constant(20.0) * c2693;
+            let c2779: T = T::constant(20.0) * c2696;
+            let c2792: T = T::constant(20.0) * c2699;
+            let c2807: T = self.obs[15][1] - reference.track[15][1];
+            let c2808: T = T::constant(20.0) * c2701;
+            let c2813: T = T::constant(20.0) * c2703;
+            let c2820: T = T::constant(20.0) * c2704;
+            let c2829: T = T::constant(20.0) * c2705;
+            let c2840: T = T::constant(20.0) * c2708;
+            let c2853: T = T::constant(20.0) * c2711;
+            let c2868: T = self.jac[16][0];
+            let c2869: T = self.jac[16][1];
+            let c2880: T = T::constant(-0.01666666666666667) * c2868;
             let c2881: T = c2689 + c2880;
-            let c2882: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c2868;
+            let c2882: T = T::constant(0.01666666666666667) * c2868;
             let c2883: T = c2691 + c2882;
             let c2884: T = c2692 + c2880;
             let c2885: T = c2693 + c2882;
-            let c2886: T = <T as ::mpc_runtime::Scalar>::constant(-0.2333333333333333)
-                * c2868;
-            let c2887: T = c2696 + c2886;
-            let c2888: T = c2870 + c2887;
-            let c2889: T = <T as ::mpc_runtime::Scalar>::constant(0.2333333333333333)
-                * c2868;
-            let c2890: T = c2699 + c2889;
-            let c2891: T = c2871 + c2890;
-            let c2892: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c2869;
+            let c2888: T = self.jac[16][2]
+                + (c2696 + T::constant(-0.2333333333333333) * c2868);
+            let c2891: T = self.jac[16][3]
+                + (c2699 + T::constant(0.2333333333333333) * c2868);
+            let c2892: T = T::constant(-0.01666666666666667) * c2869;
             let c2893: T = c2701 + c2892;
-            let c2894: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c2869;
+            let c2894: T = T::constant(0.01666666666666667) * c2869;
             let c2895: T = c2703 + c2894;
             let c2896: T = c2704 + c2892;
             let c2897: T = c2705 + c2894;
-            let c2898: T = <T as ::mpc_runtime::Scalar>::constant(-0.2333333333333333)
-                * c2869;
-            let c2899: T = c2708 + c2898;
-            let c2900: T = c2872 + c2899;
-            let c2901: T = <T as ::mpc_runtime::Scalar>::constant(0.2333333333333333)
-                * c2869;
-            let c2902: T = c2711 + c2901;
-            let c2903: T = c2873 + c2902;
-            let c2938: T = c2874 - c2877;
-            let c2939: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2881;
-            let c2940: T = c2938 * c2939;
-            let c2941: T = c2810 + c2940;
-            let c2942: T = c2881 * c2939;
-            let c2943: T = c2812 + c2942;
-            let c2944: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2883;
-            let c2945: T = c2938 * c2944;
-            let c2946: T = c2815 + c2945;
-            let c2947: T = c2881 * c2944;
-            let c2948: T = c2817 + c2947;
-            let c2949: T = c2883 * c2944;
-            let c2950: T = c2819 + c2949;
-            let c2951: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2884;
-            let c2952: T = c2938 * c2951;
-            let c2953: T = c2822 + c2952;
-            let c2954: T = c2881 * c2951;
-            let c2955: T = c2824 + c2954;
-            let c2956: T = c2883 * c2951;
-            let c2957: T = c2826 + c2956;
-            let c2958: T = c2884 * c2951;
-            let c2959: T = c2828 + c2958;
-            let c2960: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2885;
-            let c2961: T = c2938 * c2960;
-            let c2962: T = c2831 + c2961;
-            let c2963: T = c2881 * c2960;
-            let c2964: T = c2833 + c2963;
-            let c2965: T = c2883 * c2960;
-            let c2966: T = c2835 + c2965;
-            let c2967: T = c2884 * c2960;
-            let c2968: T = c2837 + c2967;
-            let c2969: T = c2885 * c2960;
-            let c2970: T = c2839 + c2969;
-            let c2971: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2888;
-            let c2972: T = c2938 * c2971;
-            let c2973: T = c2842 + c2972;
-            let c2974: T = c2881 * c2971;
-            let c2975: T = c2844 + c2974;
-            let c2976: T = c2883 * c2971;
-            let c2977: T = c2846 + c2976;
-            let c2978: T = c2884 * c2971;
-            let c2979: T = c2848 + c2978;
-            let c2980: T = c2885 * c2971;
-            let c2981: T = c2850 + c2980;
-            let c2982: T = c2888 * c2971;
-            let c2983: T = c2852 + c2982;
-            let c2984: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2891;
-            let c2985: T = c2938 * c2984;
-            let c2986: T = c2855 + c2985;
-            let c2987: T = c2881 * c2984;
-            let c2988: T = c2857 + c2987;
-            let c2989: T = c2883 * c2984;
-            let c2990: T = c2859 + c2989;
-            let c2991: T = c2884 * c2984;
-            let c2992: T = c2861 + c2991;
-            let c2993: T = c2885 * c2984;
-            let c2994: T = c2863 + c2993;
-            let c2995: T = c2888 * c2984;
-            let c2996: T = c2865 + c2995;
-            let c2997: T = c2891 * c2984;
-            let c2998: T = c2867 + c2997;
-            let c2999: T = c2875 - c2878;
-            let c3000: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2893;
-            let c3001: T = c2999 * c3000;
-            let c3002: T = c2941 + c3001;
-            let c3003: T = c2893 * c3000;
-            let c3004: T = c2943 + c3003;
-            let c3005: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2895;
-            let c3006: T = c2999 * c3005;
-            let c3007: T = c2946 + c3006;
-            let c3008: T = c2893 * c3005;
-            let c3009: T = c2948 + c3008;
-            let c3010: T = c2895 * c3005;
-            let c3011: T = c2950 + c3010;
-            let c3012: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2896;
-            let c3013: T = c2999 * c3012;
-            let c3014: T = c2953 + c3013;
-            let c3015: T = c2893 * c3012;
-            let c3016: T = c2955 + c3015;
-            let c3017: T = c2895 * c3012;
-            let c3018: T = c2957 + c3017;
-            let c3019: T = c2896 * c3012;
-            let c3020: T = c2959 + c3019;
-            let c3021: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2897;
-            let c3022: T = c2999 * c3021;
-            let c3023: T = c2962 + c3022;
-            let c3024: T = c2893 * c3021;
-            let c3025: T = c2964 + c3024;
-            let c3026: T = c2895 * c3021;
-            let c3027: T = c2966 + c3026;
-            let c3028: T = c2896 * c3021;
-            let c3029: T = c2968 + c3028;
-            let c3030: T = c2897 * c3021;
-            let c3031: T = c2970 + c3030;
-            let c3032: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2900;
-            let c3033: T = c2999 * c3032;
-            let c3034: T = c2973 + c3033;
-            let c3035: T = c2893 * c3032;
-            let c3036: T = c2975 + c3035;
-            let c3037: T = c2895 * c3032;
-            let c3038: T = c2977 + c3037;
-            let c3039: T = c2896 * c3032;
-            let c3040: T = c2979 + c3039;
-            let c3041: T = c2897 * c3032;
-            let c3042: T = c2981 + c3041;
-            let c3043: T = c2900 * c3032;
-            let c3044: T = c2983 + c3043;
-            let c3045: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2903;
-            let c3046: T = c2999 * c3045;
-            let c3047: T = c2986 + c3046;
-            let c3048: T = c2893 * c3045;
-            let c3049: T = c2988 + c3048;
-            let c3050: T = c2895 * c3045;
-            let c3051: T = c2990 + c3050;
-            let c3052: T = c2896 * c3045;
-            let c3053: T = c2992 + c3052;
-            let c3054: T = c2897 * c3045;
-            let c3055: T = c2994 + c3054;
-            let c3056: T = c2900 * c3045;
-            let c3057: T = c2996 + c3056;
-            let c3058: T = c2903 * c3045;
-            let c3059: T = c2998 + c3058;
-            let c3060: T = self.jac[17usize][0usize];
-            let c3061: T = self.jac[17usize][1usize];
-            let c3062: T = self.jac[17usize][2usize];
-            let c3063: T = self.jac[17usize][3usize];
-            let c3064: T = self.jac[17usize][4usize];
-            let c3065: T = self.jac[17usize][5usize];
-            let c3066: T = self.obs[17usize][0usize];
-            let c3067: T = self.obs[17usize][1usize];
-            let c3069: T = reference.track[17usize][0usize];
-            let c3070: T = reference.track[17usize][1usize];
-            let c3072: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c3060;
+            let c2900: T = self.jac[16][4]
+                + (c2708 + T::constant(-0.2333333333333333) * c2869);
+            let c2903: T = self.jac[16][5]
+                + (c2711 + T::constant(0.2333333333333333) * c2869);
+            let c2938: T = self.obs[16][0] - reference.track[16][0];
+            let c2939: T = T::constant(20.0) * c2881;
+            let c2944: T = T::constant(20.0) * c2883;
+            let c2951: T = T::constant(20.0) * c2884;
+            let c2960: T = T::constant(20.0) * c2885;
+            let c2971: T = T::constant(20.0) * c2888;
+            let c2984: T = T::constant(20.0) * c2891;
+            let c2999: T = self.obs[16][1] - reference.track[16][1];
+            let c3000: T = T::constant(20.0) * c2893;
+            let c3005: T = T::constant(20.0) * c2895;
+            let c3012: T = T::constant(20.0) * c2896;
+            let c3021: T = T::constant(20.0) * c2897;
+            let c3032: T = T::constant(20.0) * c2900;
+            let c3045: T = T::constant(20.0) * c2903;
+            let c3060: T = self.jac[17][0];
+            let c3061: T = self.jac[17][1];
+            let c3072: T = T::constant(-0.01666666666666667) * c3060;
             let c3073: T = c2881 + c3072;
-            let c3074: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c3060;
+            let c3074: T = T::constant(0.01666666666666667) * c3060;
             let c3075: T = c2883 + c3074;
             let c3076: T = c2884 + c3072;
             let c3077: T = c2885 + c3074;
-            let c3078: T = <T as ::mpc_runtime::Scalar>::constant(-0.24999999999999997)
-                * c3060;
-            let c3079: T = c2888 + c3078;
-            let c3080: T = c3062 + c3079;
-            let c3081: T = <T as ::mpc_runtime::Scalar>::constant(0.24999999999999997)
-                * c3060;
-            let c3082: T = c2891 + c3081;
-            let c3083: T = c3063 + c3082;
-            let c3084: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c3061;
+            let c3080: T = self.jac[17][2]
+                + (c2888 + T::constant(-0.24999999999999997) * c3060);
+            let c3083: T = self.jac[17][3]
+                + (c2891 + T::constant(0.24999999999999997) * c3060);
+            let c3084: T = T::constant(-0.01666666666666667) * c3061;
             let c3085: T = c2893 + c3084;
-            let c3086: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c3061;
+            let c3086: T = T::constant(0.01666666666666667) * c3061;
             let c3087: T = c2895 + c3086;
             let c3088: T = c2896 + c3084;
             let c3089: T = c2897 + c3086;
-            let c3090: T = <T as ::mpc_runtime::Scalar>::constant(-0.24999999999999997)
-                * c3061;
-            let c3091: T = c2900 + c3090;
-            let c3092: T = c3064 + c3091;
-            let c3093: T = <T as ::mpc_runtime::Scalar>::constant(0.24999999999999997)
-                * c3061;
-            let c3094: T = c2903 + c3093;
-            let c3095: T = c3065 + c3094;
-            let c3130: T = c3066 - c3069;
-            let c3131: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3073;
-            let c3132: T = c3130 * c3131;
-            let c3133: T = c3002 + c3132;
-            let c3134: T = c3073 * c3131;
-            let c3135: T = c3004 + c3134;
-            let c3136: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3075;
-            let c3137: T = c3130 * c3136;
-            let c3138: T = c3007 + c3137;
-            let c3139: T = c3073 * c3136;
-            let c3140: T = c3009 + c3139;
-            let c3141: T = c3075 * c3136;
-            let c3142: T = c3011 + c3141;
-            let c3143: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3076;
-            let c3144: T = c3130 * c3143;
-            let c3145: T = c3014 + c3144;
-            let c3146: T = c3073 * c3143;
-            let c3147: T = c3016 + c3146;
-            let c3148: T = c3075 * c3143;
-            let c3149: T = c3018 + c3148;
-            let c3150: T = c3076 * c3143;
-            let c3151: T = c3020 + c3150;
-            let c3152: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3077;
-            let c3153: T = c3130 * c3152;
-            let c3154: T = c3023 + c3153;
-            let c3155: T = c3073 * c3152;
-            let c3156: T = c3025 + c3155;
-            let c3157: T = c3075 * c3152;
-            let c3158: T = c3027 + c3157;
-            let c3159: T = c3076 * c3152;
-            let c3160: T = c3029 + c3159;
-            let c3161: T = c3077 * c3152;
-            let c3162: T = c3031 + c3161;
-            let c3163: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3080;
-            let c3164: T = c3130 * c3163;
-            let c3165: T = c3034 + c3164;
-            let c3166: T = c3073 * c3163;
-            let c3167: T = c3036 + c3166;
-            let c3168: T = c3075 * c3163;
-            let c3169: T = c3038 + c3168;
-            let c3170: T = c3076 * c3163;
-            let c3171: T = c3040 + c3170;
-            let c3172: T = c3077 * c3163;
-            let c3173: T = c3042 + c3172;
-            let c3174: T = c3080 * c3163;
-            let c3175: T = c3044 + c3174;
-            let c3176: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3083;
-            let c3177: T = c3130 * c3176;
-            let c3178: T = c3047 + c3177;
-            let c3179: T = c3073 * c3176;
-            let c3180: T = c3049 + c3179;
-            let c3181: T = c3075 * c3176;
-            let c3182: T = c3051 + c3181;
-            let c3183: T = c3076 * c3176;
-            let c3184: T = c3053 + c3183;
-            let c3185: T = c3077 * c3176;
-            let c3186: T = c3055 + c3185;
-            let c3187: T = c3080 * c3176;
-            let c3188: T = c3057 + c3187;
-            let c3189: T = c3083 * c3176;
-            let c3190: T = c3059 + c3189;
-            let c3191: T = c3067 - c3070;
-            let c3192: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3085;
-            let c3193: T = c3191 * c3192;
-            let c3194: T = c3133 + c3193;
-            let c3195: T = c3085 * c3192;
-            let c3196: T = c3135 + c3195;
-            let c3197: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3087;
-            let c3198: T = c3191 * c3197;
-            let c3199: T = c3138 + c3198;
-            let c3200: T = c3085 * c3197;
-            let c3201: T = c3140 + c3200;
-            let c3202: T = c3087 * c3197;
-            let c3203: T = c3142 + c3202;
-            let c3204: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3088;
-            let c3205: T = c3191 * c3204;
-            let c3206: T = c3145 + c3205;
-            let c3207: T = c3085 * c3204;
-            let c3208: T = c3147 + c3207;
-            let c3209: T = c3087 * c3204;
-            let c3210: T = c3149 + c3209;
-            let c3211: T = c3088 * c3204;
-            let c3212: T = c3151 + c3211;
-            let c3213: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3089;
-            let c3214: T = c3191 * c3213;
-            let c3215: T = c3154 + c3214;
-            let c3216: T = c3085 * c3213;
-            let c3217: T = c3156 + c3216;
-            let c3218: T = c3087 * c3213;
-            let c3219: T = c3158 + c3218;
-            let c3220: T = c3088 * c3213;
-            let c3221: T = c3160 + c3220;
-            let c3222: T = c3089 * c3213;
-            let c3223: T = c3162 + c3222;
-            let c3224: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3092;
-            let c3225: T = c3191 * c3224;
-            let c3226: T = c3165 + c3225;
-            let c3227: T = c3085 * c3224;
-            let c3228: T = c3167 + c3227;
-            let c3229: T = c3087 * c3224;
-            let c3230: T = c3169 + c3229;
-            let c3231: T = c3088 * c3224;
-            let c3232: T = c3171 + c3231;
-            let c3233: T = c3089 * c3224;
-            let c3234: T = c3173 + c3233;
-            let c3235: T = c3092 * c3224;
-            let c3236: T = c3175 + c3235;
-            let c3237: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3095;
-            let c3238: T = c3191 * c3237;
-            let c3239: T = c3178 + c3238;
-            let c3240: T = c3085 * c3237;
-            let c3241: T = c3180 + c3240;
-            let c3242: T = c3087 * c3237;
-            let c3243: T = c3182 + c3242;
-            let c3244: T = c3088 * c3237;
-            let c3245: T = c3184 + c3244;
-            let c3246: T = c3089 * c3237;
-            let c3247: T = c3186 + c3246;
-            let c3248: T = c3092 * c3237;
-            let c3249: T = c3188 + c3248;
-            let c3250: T = c3095 * c3237;
-            let c3251: T = c3190 + c3250;
-            let c3252: T = self.jac[18usize][0usize];
-            let c3253: T = self.jac[18usize][1usize];
-            let c3254: T = self.jac[18usize][2usize];
-            let c3255: T = self.jac[18usize][3usize];
-            let c3256: T = self.jac[18usize][4usize];
-            let c3257: T = self.jac[18usize][5usize];
-            let c3258: T = self.obs[18usize][0usize];
-            let c3259: T = self.obs[18usize][1usize];
-            let c3261: T = reference.track[18usize][0usize];
-            let c3262: T = reference.track[18usize][1usize];
-            let c3264: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c3252;
+            let c3092: T = self.jac[17][4]
+                + (c2900 + T::constant(-0.24999999999999997) * c3061);
+            let c3095: T = self.jac[17][5]
+                + (c2903 + T::constant(0.24999999999999997) * c3061);
+            let c3130: T = self.obs[17][0] - reference.track[17][0];
+            let c3131: T = T::constant(20.0) * c3073;
+            let c3136: T = T::constant(20.0) * c3075;
+            let c3143: T = T::constant(20.0) * c3076;
+            let c3152: T = T::constant(20.0) * c3077;
+            let c3163: T = T::constant(20.0) * c3080;
+            let c3176: T = T::constant(20.0) * c3083;
+            let c3191: T = self.obs[17][1] - reference.track[17][1];
+            let c3192: T = T::constant(20.0) * c3085;
+            let c3197: T = T::constant(20.0) * c3087;
+            let c3204: T = T::constant(20.0) * c3088;
+            let c3213: T = T::constant(20.0) * c3089;
+            let c3224: T = T::constant(20.0) * c3092;
+            let c3237: T = T::constant(20.0) * c3095;
+            let c3252: T = self.jac[18][0];
+            let c3253: T = self.jac[18][1];
+            let c3264: T = T::constant(-0.01666666666666667) * c3252;
             let c3265: T = c3073 + c3264;
-            let c3266: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c3252;
+            let c3266: T = T::constant(0.01666666666666667) * c3252;
             let c3267: T = c3075 + c3266;
             let c3268: T = c3076 + c3264;
             let c3269: T = c3077 + c3266;
-            let c3270: T = <T as ::mpc_runtime::Scalar>::constant(-0.26666666666666666)
-                * c3252;
-            let c3271: T = c3080 + c3270;
-            let c3272: T = c3254 + c3271;
-            let c3273: T = <T as ::mpc_runtime::Scalar>::constant(0.26666666666666666)
-                * c3252;
-            let c3274: T = c3083 + c3273;
-            let c3275: T = c3255 + c3274;
-            let c3276: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c3253;
+            let c3272: T = self.jac[18][2]
+                + (c3080 + T::constant(-0.26666666666666666) * c3252);
+            let c3275: T = self.jac[18][3]
+                + (c3083 + T::constant(0.26666666666666666) * c3252);
+            let c3276: T = T::constant(-0.01666666666666667) * c3253;
             let c3277: T = c3085 + c3276;
-            let c3278: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c3253;
+            let c3278: T = T::constant(0.01666666666666667) * c3253;
             let c3279: T = c3087 + c3278;
             let c3280: T = c3088 + c3276;
             let c3281: T = c3089 + c3278;
-            let c3282: T = <T as ::mpc_runtime::Scalar>::constant(-0.26666666666666666)
-                * c3253;
-            let c3283: T = c3092 + c3282;
-            let c3284: T = c3256 + c3283;
-            let c3285: T = <T as ::mpc_runtime::Scalar>::constant(0.26666666666666666)
-                * c3253;
-            let c3286: T = c3095 + c3285;
-            let c3287: T = c3257 + c3286;
-            let c3322: T = c3258 - c3261;
-            let c3323: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3265;
-            let c3324: T = c3322 * c3323;
-            let c3325: T = c3194 + c3324;
-            let c3326: T = c3265 * c3323;
-            let c3327: T = c3196 + c3326;
-            let c3328: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3267;
-            let c3329: T = c3322 * c3328;
-            let c3330: T = c3199 + c3329;
-            let c3331: T = c3265 * c3328;
-            let c3332: T = c3201 + c3331;
-            let c3333: T = c3267 * c3328;
-            let c3334: T = c3203 + c3333;
-            let c3335: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3268;
-            let c3336: T = c3322 * c3335;
-            let c3337: T = c3206 + c3336;
-            let c3338: T = c3265 * c3335;
-            let c3339: T = c3208 + c3338;
-            let c3340: T = c3267 * c3335;
-            let c3341: T = c3210 + c3340;
-            let c3342: T = c3268 * c3335;
-            let c3343: T = c3212 + c3342;
-            let c3344: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3269;
-            let c3345: T = c3322 * c3344;
-            let c3346: T = c3215 + c3345;
-            let c3347: T = c3265 * c3344;
-            let c3348: T = c3217 + c3347;
-            let c3349: T = c3267 * c3344;
-            let c3350: T = c3219 + c3349;
-            let c3351: T = c3268 * c3344;
-            let c3352: T = c3221 + c3351;
-            let c3353: T = c3269 * c3344;
-            let c3354: T = c3223 + c3353;
-            let c3355: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3272;
-            let c3356: T = c3322 * c3355;
-            let c3357: T = c3226 + c3356;
-            let c3358: T = c3265 * c3355;
-            let c3359: T = c3228 + c3358;
-            let c3360: T = c3267 * c3355;
-            let c3361: T = c3230 + c3360;
-            let c3362: T = c3268 * c3355;
-            let c3363: T = c3232 + c3362;
-            let c3364: T = c3269 * c3355;
-            let c3365: T = c3234 + c3364;
-            let c3366: T = c3272 * c3355;
-            let c3367: T = c3236 + c3366;
-            let c3368: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3275;
-            let c3369: T = c3322 * c3368;
-            let c3370: T = c3239 + c3369;
-            let c3371: T = c3265 * c3368;
-            let c3372: T = c3241 + c3371;
-            let c3373: T = c3267 * c3368;
-            let c3374: T = c3243 + c3373;
-            let c3375: T = c3268 * c3368;
-            let c3376: T = c3245 + c3375;
-            let c3377: T = c3269 * c3368;
-            let c3378: T = c3247 + c3377;
-            let c3379: T = c3272 * c3368;
-            let c3380: T = c3249 + c3379;
-            let c3381: T = c3275 * c3368;
-            let c3382: T = c3251 + c3381;
-            let c3383: T = c3259 - c3262;
-            let c3384: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3277;
-            let c3385: T = c3383 * c3384;
-            let c3386: T = c3325 + c3385;
-            let c3387: T = c3277 * c3384;
-            let c3388: T = c3327 + c3387;
-            let c3389: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3279;
-            let c3390: T = c3383 * c3389;
-            let c3391: T = c3330 + c3390;
-            let c3392: T = c3277 * c3389;
-            let c3393: T = c3332 + c3392;
-            let c3394: T = c3279 * c3389;
-            let c3395: T = c3334 + c3394;
-            let c3396: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3280;
-            let c3397: T = c3383 * c3396;
-            let c3398: T = c3337 + c3397;
-            let c3399: T = c3277 * c3396;
-            let c3400: T = c3339 + c3399;
-            let c3401: T = c3279 * c3396;
-            let c3402: T = c3341 + c3401;
-            let c3403: T = c3280 * c3396;
-            let c3404: T = c3343 + c3403;
-            let c3405: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3281;
-            let c3406: T = c3383 * c3405;
-            let c3407: T = c3346 + c3406;
-            let c3408: T = c3277 * c3405;
-            let c3409: T = c3348 + c3408;
-            let c3410: T = c3279 * c3405;
-            let c3411: T = c3350 + c3410;
-            let c3412: T = c3280 * c3405;
-            let c3413: T = c3352 + c3412;
-            let c3414: T = c3281 * c3405;
-            let c3415: T = c3354 + c3414;
-            let c3416: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3284;
-            let c3417: T = c3383 * c3416;
-            let c3418: T = c3357 + c3417;
-            let c3419: T = c3277 * c3416;
-            let c3420: T = c3359 + c3419;
-            let c3421: T = c3279 * c3416;
-            let c3422: T = c3361 + c3421;
-            let c3423: T = c3280 * c3416;
-            let c3424: T = c3363 + c3423;
-            let c3425: T = c3281 * c3416;
-            let c3426: T = c3365 + c3425;
-            let c3427: T = c3284 * c3416;
-            let c3428: T = c3367 + c3427;
-            let c3429: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3287;
-            let c3430: T = c3383 * c3429;
-            let c3431: T = c3370 + c3430;
-            let c3432: T = c3277 * c3429;
-            let c3433: T = c3372 + c3432;
-            let c3434: T = c3279 * c3429;
-            let c3435: T = c3374 + c3434;
-            let c3436: T = c3280 * c3429;
-            let c3437: T = c3376 + c3436;
-            let c3438: T = c3281 * c3429;
-            let c3439: T = c3378 + c3438;
-            let c3440: T = c3284 * c3429;
-            let c3441: T = c3380 + c3440;
-            let c3442: T = c3287 * c3429;
-            let c3443: T = c3382 + c3442;
-            let c3444: T = self.jac[19usize][0usize];
-            let c3445: T = self.jac[19usize][1usize];
-            let c3446: T = self.jac[19usize][2usize];
-            let c3447: T = self.jac[19usize][3usize];
-            let c3448: T = self.jac[19usize][4usize];
-            let c3449: T = self.jac[19usize][5usize];
-            let c3450: T = self.obs[19usize][0usize];
-            let c3451: T = self.obs[19usize][1usize];
-            let c3452: T = self.obs[19usize][2usize];
-            let c3453: T = reference.track[19usize][0usize];
-            let c3454: T = reference.track[19usize][1usize];
-            let c3455: T = reference.track[19usize][2usize];
-            let c3456: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c3444;
+            let c3284: T = self.jac[18][4]
+                + (c3092 + T::constant(-0.26666666666666666) * c3253);
+            let c3287: T = self.jac[18][5]
+                + (c3095 + T::constant(0.26666666666666666) * c3253);
+            let c3322: T = self.obs[18][0] - reference.track[18][0];
+            let c3323: T = T::constant(20.0) * c3265;
+            let c3328: T = T::constant(20.0) * c3267;
+            let c3335: T = T::constant(20.0) * c3268;
+            let c3344: T = T::constant(20.0) * c3269;
+            let c3355: T = T::constant(20.0) * c3272;
+            let c3368: T = T::constant(20.0) * c3275;
+            let c3383: T = self.obs[18][1] - reference.track[18][1];
+            let c3384: T = T::constant(20.0) * c3277;
+            let c3389: T = T::constant(20.0) * c3279;
+            let c3396: T = T::constant(20.0) * c3280;
+            let c3405: T = T::constant(20.0) * c3281;
+            let c3416: T = T::constant(20.0) * c3284;
+            let c3429: T = T::constant(20.0) * c3287;
+            let c3444: T = self.jac[19][0];
+            let c3445: T = self.jac[19][1];
+            let c3456: T = T::constant(-0.01666666666666667) * c3444;
             let c3457: T = c3265 + c3456;
-            let c3458: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c3444;
+            let c3458: T = T::constant(0.01666666666666667) * c3444;
             let c3459: T = c3267 + c3458;
             let c3460: T = c3268 + c3456;
             let c3461: T = c3269 + c3458;
-            let c3462: T = <T as ::mpc_runtime::Scalar>::constant(-0.2833333333333333)
-                * c3444;
-            let c3463: T = c3272 + c3462;
-            let c3464: T = c3446 + c3463;
-            let c3465: T = <T as ::mpc_runtime::Scalar>::constant(0.2833333333333333)
-                * c3444;
-            let c3466: T = c3275 + c3465;
-            let c3467: T = c3447 + c3466;
-            let c3468: T = <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667)
-                * c3445;
+            let c3464: T = self.jac[19][2]
+                + (c3272 + T::constant(-0.2833333333333333) * c3444);
+            let c3467: T = self.jac[19][3]
+                + (c3275 + T::constant(0.2833333333333333) * c3444);
+            let c3468: T = T::constant(-0.01666666666666667) * c3445;
             let c3469: T = c3277 + c3468;
-            let c3470: T = <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667)
-                * c3445;
+            let c3470: T = T::constant(0.01666666666666667) * c3445;
             let c3471: T = c3279 + c3470;
             let c3472: T = c3280 + c3468;
             let c3473: T = c3281 + c3470;
-            let c3474: T = <T as ::mpc_runtime::Scalar>::constant(-0.2833333333333333)
-                * c3445;
-            let c3475: T = c3284 + c3474;
-            let c3476: T = c3448 + c3475;
-            let c3477: T = <T as ::mpc_runtime::Scalar>::constant(0.2833333333333333)
-                * c3445;
-            let c3478: T = c3287 + c3477;
-            let c3479: T = c3449 + c3478;
-            let c3514: T = c3450 - c3453;
-            let c3515: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3457;
-            let c3516: T = c3514 * c3515;
-            let c3517: T = c3386 + c3516;
-            let c3518: T = c3457 * c3515;
-            let c3519: T = c3388 + c3518;
-            let c3520: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3459;
-            let c3521: T = c3514 * c3520;
-            let c3522: T = c3391 + c3521;
-            let c3523: T = c3457 * c3520;
-            let c3524: T = c3393 + c3523;
-            let c3525: T = c3459 * c3520;
-            let c3526: T = c3395 + c3525;
-            let c3527: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3460;
-            let c3528: T = c3514 * c3527;
-            let c3529: T = c3398 + c3528;
-            let c3530: T = c3457 * c3527;
-            let c3531: T = c3400 + c3530;
-            let c3532: T = c3459 * c3527;
-            let c3533: T = c3402 + c3532;
-            let c3534: T = c3460 * c3527;
-            let c3535: T = c3404 + c3534;
-            let c3536: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3461;
-            let c3537: T = c3514 * c3536;
-            let c3538: T = c3407 + c3537;
-            let c3539: T = c3457 * c3536;
-            let c3540: T = c3409 + c3539;
-            let c3541: T = c3459 * c3536;
-            let c3542: T = c3411 + c3541;
-            let c3543: T = c3460 * c3536;
-            let c3544: T = c3413 + c3543;
-            let c3545: T = c3461 * c3536;
-            let c3546: T = c3415 + c3545;
-            let c3547: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3464;
-            let c3548: T = c3514 * c3547;
-            let c3549: T = c3418 + c3548;
-            let c3550: T = c3457 * c3547;
-            let c3551: T = c3420 + c3550;
-            let c3552: T = c3459 * c3547;
-            let c3553: T = c3422 + c3552;
-            let c3554: T = c3460 * c3547;
-            let c3555: T = c3424 + c3554;
-            let c3556: T = c3461 * c3547;
-            let c3557: T = c3426 + c3556;
-            let c3558: T = c3464 * c3547;
-            let c3559: T = c3428 + c3558;
-            let c3560: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3467;
-            let c3561: T = c3514 * c3560;
-            let c3562: T = c3431 + c3561;
-            let c3563: T = c3457 * c3560;
-            let c3564: T = c3433 + c3563;
-            let c3565: T = c3459 * c3560;
-            let c3566: T = c3435 + c3565;
-            let c3567: T = c3460 * c3560;
-            let c3568: T = c3437 + c3567;
-            let c3569: T = c3461 * c3560;
-            let c3570: T = c3439 + c3569;
-            let c3571: T = c3464 * c3560;
-            let c3572: T = c3441 + c3571;
-            let c3573: T = c3467 * c3560;
-            let c3574: T = c3443 + c3573;
-            let c3575: T = c3451 - c3454;
-            let c3576: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3469;
-            let c3577: T = c3575 * c3576;
-            let c3578: T = c3517 + c3577;
-            let c3579: T = c3469 * c3576;
-            let c3580: T = c3519 + c3579;
-            let c3581: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3471;
-            let c3582: T = c3575 * c3581;
-            let c3583: T = c3522 + c3582;
-            let c3584: T = c3469 * c3581;
-            let c3585: T = c3524 + c3584;
-            let c3586: T = c3471 * c3581;
-            let c3587: T = c3526 + c3586;
-            let c3588: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3472;
-            let c3589: T = c3575 * c3588;
-            let c3590: T = c3529 + c3589;
-            let c3591: T = c3469 * c3588;
-            let c3592: T = c3531 + c3591;
-            let c3593: T = c3471 * c3588;
-            let c3594: T = c3533 + c3593;
-            let c3595: T = c3472 * c3588;
-            let c3596: T = c3535 + c3595;
-            let c3597: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3473;
-            let c3598: T = c3575 * c3597;
-            let c3599: T = c3538 + c3598;
-            let c3600: T = c3469 * c3597;
-            let c3601: T = c3540 + c3600;
-            let c3602: T = c3471 * c3597;
-            let c3603: T = c3542 + c3602;
-            let c3604: T = c3472 * c3597;
-            let c3605: T = c3544 + c3604;
-            let c3606: T = c3473 * c3597;
-            let c3607: T = c3546 + c3606;
-            let c3608: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3476;
-            let c3609: T = c3575 * c3608;
-            let c3610: T = c3549 + c3609;
-            let c3611: T = c3469 * c3608;
-            let c3612: T = c3551 + c3611;
-            let c3613: T = c3471 * c3608;
-            let c3614: T = c3553 + c3613;
-            let c3615: T = c3472 * c3608;
-            let c3616: T = c3555 + c3615;
-            let c3617: T = c3473 * c3608;
-            let c3618: T = c3557 + c3617;
-            let c3619: T = c3476 * c3608;
-            let c3620: T = c3559 + c3619;
-            let c3621: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c3479;
-            let c3622: T = c3575 * c3621;
-            let c3623: T = c3562 + c3622;
-            let c3624: T = c3469 * c3621;
-            let c3625: T = c3564 + c3624;
-            let c3626: T = c3471 * c3621;
-            let c3627: T = c3566 + c3626;
-            let c3628: T = c3472 * c3621;
-            let c3629: T = c3568 + c3628;
-            let c3630: T = c3473 * c3621;
-            let c3631: T = c3570 + c3630;
-            let c3632: T = c3476 * c3621;
-            let c3633: T = c3572 + c3632;
-            let c3634: T = c3479 * c3621;
-            let c3635: T = c3574 + c3634;
-            let c3637: T = c3457 * <T as ::mpc_runtime::Scalar>::constant(100.0);
-            let c3638: T = c3514 * c3637;
-            let c3639: T = c3578 + c3638;
-            let c3640: T = c3457 * c3637;
-            let c3641: T = c3580 + c3640;
-            let c3642: T = c3459 * <T as ::mpc_runtime::Scalar>::constant(100.0);
-            let c3643: T = c3514 * c3642;
-            let c3644: T = c3583 + c3643;
-            let c3645: T = c3457 * c3642;
-            let c3646: T = c3585 + c3645;
-            let c3647: T = c3459 * c3642;
-            let c3648: T = c3587 + c3647;
-            let c3649: T = c3460 * <T as ::mpc_runtime::Scalar>::constant(100.0);
-            let c3650: T = c3514 * c3649;
-            let c3651: T = c3590 + c3650;
-            let c3652: T = c3457 * c3649;
-            let c3653: T = c3592 + c3652;
-            let c3654: T = c3459 * c3649;
-            let c3655: T = c3594 + c3654;
-            let c3656: T = c3460 * c3649;
-            let c3657: T = c3596 + c3656;
-            let c3658: T = c3461 * <T as ::mpc_runtime::Scalar>::constant(100.0);
-            let c3659: T = c3514 * c3658;
-            let c3660: T = c3599 + c3659;
-            let c3661: T = c3457 * c3658;
-            let c3662: T = c3601 + c3661;
-            let c3663: T = c3459 * c3658;
-            let c3664: T = c3603 + c3663;
-            let c3665: T = c3460 * c3658;
-            let c3666: T = c3605 + c3665;
-            let c3667: T = c3461 * c3658;
-            let c3668: T = c3607 + c3667;
-            let c3669: T = c3464 * <T as ::mpc_runtime::Scalar>::constant(100.0);
-            let c3670: T = c3514 * c3669;
-            let c3671: T = c3610 + c3670;
-            let c3672: T = c3457 * c3669;
-            let c3673: T = c3612 + c3672;
-            let c3674: T = c3459 * c3669;
-            let c3675: T = c3614 + c3674;
-            let c3676: T = c3460 * c3669;
-            let c3677: T = c3616 + c3676;
-            let c3678: T = c3461 * c3669;
-            let c3679: T = c3618 + c3678;
-            let c3680: T = c3464 * c3669;
-            let c3681: T = c3620 + c3680;
-            let c3682: T = c3467 * <T as ::mpc_runtime::Scalar>::constant(100.0);
-            let c3683: T = c3514 * c3682;
-            let c3684: T = c3623 + c3683;
-            let c3685: T = c3457 * c3682;
-            let c3686: T = c3625 + c3685;
-            let c3687: T = c3459 * c3682;
-            let c3688: T = c3627 + c3687;
-            let c3689: T = c3460 * c3682;
-            let c3690: T = c3629 + c3689;
-            let c3691: T = c3461 * c3682;
-            let c3692: T = c3631 + c3691;
-            let c3693: T = c3464 * c3682;
-            let c3694: T = c3633 + c3693;
-            let c3695: T = c3467 * c3682;
-            let c3696: T = c3635 + c3695;
-            let c3697: T = c3469 * <T as ::mpc_runtime::Scalar>::constant(100.0);
-            let c3698: T = c3575 * c3697;
-            let c3699: T = c3639 + c3698;
-            let c3700: T = c3469 * c3697;
-            let c3701: T = c3641 + c3700;
-            let c3702: T = c3471 * <T as ::mpc_runtime::Scalar>::constant(100.0);
-            let c3703: T = c3575 * c3702;
-            let c3704: T = c3644 + c3703;
-            let c3705: T = c3469 * c3702;
-            let c3706: T = c3646 + c3705;
-            let c3707: T = c3471 * c3702;
-            let c3708: T = c3648 + c3707;
-            let c3709: T = c3472 * <T as ::mpc_runtime::Scalar>::constant(100.0);
-            let c3710: T = c3575 * c3709;
-            let c3711: T = c3651 + c3710;
-            let c3712: T = c3469 * c3709;
-            let c3713: T = c3653 + c3712;
-            let c3714: T = c3471 * c3709;
-            let c3715: T = c3655 + c3714;
-            let c3716: T = c3472 * c3709;
-            let c3717: T = c3657 + c3716;
-            let c3718: T = c3473 * <T as ::mpc_runtime::Scalar>::constant(100.0);
-            let c3719: T = c3575 * c3718;
-            let c3720: T = c3660 + c3719;
-            let c3721: T = c3469 * c3718;
-            let c3722: T = c3662 + c3721;
-            let c3723: T = c3471 * c3718;
-            let c3724: T = c3664 + c3723;
-            let c3725: T = c3472 * c3718;
-            let c3726: T = c3666 + c3725;
-            let c3727: T = c3473 * c3718;
-            let c3728: T = c3668 + c3727;
-            let c3729: T = c3476 * <T as ::mpc_runtime::Scalar>::constant(100.0);
-            let c3730: T = c3575 * c3729;
-            let c3731: T = c3671 + c3730;
-            let c3732: T = c3469 * c3729;
-            let c3733: T = c3673 + c3732;
-            let c3734: T = c3471 * c3729;
-            let c3735: T = c3675 + c3734;
-            let c3736: T = c3472 * c3729;
-            let c3737: T = c3677 + c3736;
-            let c3738: T = c3473 * c3729;
-            let c3739: T = c3679 + c3738;
-            let c3740: T = c3476 * c3729;
-            let c3741: T = c3681 + c3740;
-            let c3742: T = c3479 * <T as ::mpc_runtime::Scalar>::constant(100.0);
-            let c3743: T = c3575 * c3742;
-            let c3744: T = c3684 + c3743;
-            let c3745: T = c3469 * c3742;
-            let c3746: T = c3686 + c3745;
-            let c3747: T = c3471 * c3742;
-            let c3748: T = c3688 + c3747;
-            let c3749: T = c3472 * c3742;
-            let c3750: T = c3690 + c3749;
-            let c3751: T = c3473 * c3742;
-            let c3752: T = c3692 + c3751;
-            let c3753: T = c3476 * c3742;
-            let c3754: T = c3694 + c3753;
-            let c3755: T = c3479 * c3742;
-            let c3756: T = c3696 + c3755;
-            let c3757: T = c3452 - c3455;
-            let c3759: T = <T as ::mpc_runtime::Scalar>::constant(-0.06666666666666668)
-                * c3757;
-            let c3760: T = c3699 + c3759;
-            let c3762: T = c3701
-                + <T as ::mpc_runtime::Scalar>::constant(0.0011111111111111115);
-            let c3763: T = <T as ::mpc_runtime::Scalar>::constant(0.06666666666666668)
-                * c3757;
-            let c3764: T = c3704 + c3763;
-            let c3766: T = c3706
-                + <T as ::mpc_runtime::Scalar>::constant(-0.0011111111111111115);
-            let c3767: T = c3708
-                + <T as ::mpc_runtime::Scalar>::constant(0.0011111111111111115);
-            let c3768: T = c3711 + c3759;
-            let c3769: T = c3713
-                + <T as ::mpc_runtime::Scalar>::constant(0.0011111111111111115);
-            let c3770: T = c3715
-                + <T as ::mpc_runtime::Scalar>::constant(-0.0011111111111111115);
-            let c3771: T = c3717
-                + <T as ::mpc_runtime::Scalar>::constant(0.0011111111111111115);
-            let c3772: T = c3720 + c3763;
-            let c3773: T = c3722
-                + <T as ::mpc_runtime::Scalar>::constant(-0.0011111111111111115);
-            let c3774: T = c3724
-                + <T as ::mpc_runtime::Scalar>::constant(0.0011111111111111115);
-            let c3775: T = c3726
-                + <T as ::mpc_runtime::Scalar>::constant(-0.0011111111111111115);
-            let c3776: T = c3728
-                + <T as ::mpc_runtime::Scalar>::constant(0.0011111111111111115);
-            let c3778: T = c3757 * <T as ::mpc_runtime::Scalar>::constant(-1.2);
-            let c3779: T = c3731 + c3778;
-            let c3781: T = c3733
-                + <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004);
-            let c3783: T = c3735
-                + <T as ::mpc_runtime::Scalar>::constant(-0.020000000000000004);
-            let c3784: T = c3737
-                + <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004);
-            let c3785: T = c3739
-                + <T as ::mpc_runtime::Scalar>::constant(-0.020000000000000004);
-            let c3787: T = c3741 + <T as ::mpc_runtime::Scalar>::constant(0.36);
-            let c3789: T = c3757 * <T as ::mpc_runtime::Scalar>::constant(1.2);
-            let c3790: T = c3744 + c3789;
-            let c3791: T = c3746
-                + <T as ::mpc_runtime::Scalar>::constant(-0.020000000000000004);
-            let c3792: T = c3748
-                + <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004);
-            let c3793: T = c3750
-                + <T as ::mpc_runtime::Scalar>::constant(-0.020000000000000004);
-            let c3794: T = c3752
-                + <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004);
-            let c3796: T = c3754 + <T as ::mpc_runtime::Scalar>::constant(-0.36);
-            let c3797: T = c3756 + <T as ::mpc_runtime::Scalar>::constant(0.36);
-            qp.h[0usize][0usize] = c3762;
-            qp.h[1usize][0usize] = c3766;
-            qp.h[0usize][1usize] = c3766;
-            qp.h[1usize][1usize] = c3767;
-            qp.h[2usize][0usize] = c3769;
-            qp.h[0usize][2usize] = c3769;
-            qp.h[2usize][1usize] = c3770;
-            qp.h[1usize][2usize] = c3770;
-            qp.h[2usize][2usize] = c3771;
-            qp.h[3usize][0usize] = c3773;
-            qp.h[0usize][3usize] = c3773;
-            qp.h[3usize][1usize] = c3774;
-            qp.h[1usize][3usize] = c3774;
-            qp.h[3usize][2usize] = c3775;
-            qp.h[2usize][3usize] = c3775;
-            qp.h[3usize][3usize] = c3776;
-            qp.h[4usize][0usize] = c3781;
-            qp.h[0usize][4usize] = c3781;
-            qp.h[4usize][1usize] = c3783;
-            qp.h[1usize][4usize] = c3783;
-            qp.h[4usize][2usize] = c3784;
-            qp.h[2usize][4usize] = c3784;
-            qp.h[4usize][3usize] = c3785;
-            qp.h[3usize][4usize] = c3785;
-            qp.h[4usize][4usize] = c3787;
-            qp.h[5usize][0usize] = c3791;
-            qp.h[0usize][5usize] = c3791;
-            qp.h[5usize][1usize] = c3792;
-            qp.h[1usize][5usize] = c3792;
-            qp.h[5usize][2usize] = c3793;
-            qp.h[2usize][5usize] = c3793;
-            qp.h[5usize][3usize] = c3794;
-            qp.h[3usize][5usize] = c3794;
-            qp.h[5usize][4usize] = c3796;
-            qp.h[4usize][5usize] = c3796;
-            qp.h[5usize][5usize] = c3797;
-            qp.g[0usize] = c3760;
-            qp.g[1usize] = c3764;
-            qp.g[2usize] = c3768;
-            qp.g[3usize] = c3772;
-            qp.g[4usize] = c3779;
-            qp.g[5usize] = c3790;
+            let c3476: T = self.jac[19][4]
+                + (c3284 + T::constant(-0.2833333333333333) * c3445);
+            let c3479: T = self.jac[19][5]
+                + (c3287 + T::constant(0.2833333333333333) * c3445);
+            let c3514: T = self.obs[19][0] - reference.track[19][0];
+            let c3515: T = T::constant(20.0) * c3457;
+            let c3520: T = T::constant(20.0) * c3459;
+            let c3527: T = T::constant(20.0) * c3460;
+            let c3536: T = T::constant(20.0) * c3461;
+            let c3547: T = T::constant(20.0) * c3464;
+            let c3560: T = T::constant(20.0) * c3467;
+            let c3575: T = self.obs[19][1] - reference.track[19][1];
+            let c3576: T = T::constant(20.0) * c3469;
+            let c3581: T = T::constant(20.0) * c3471;
+            let c3588: T = T::constant(20.0) * c3472;
+            let c3597: T = T::constant(20.0) * c3473;
+            let c3608: T = T::constant(20.0) * c3476;
+            let c3621: T = T::constant(20.0) * c3479;
+            let c3637: T = c3457 * T::constant(100.0);
+            let c3642: T = c3459 * T::constant(100.0);
+            let c3649: T = c3460 * T::constant(100.0);
+            let c3658: T = c3461 * T::constant(100.0);
+            let c3669: T = c3464 * T::constant(100.0);
+            let c3682: T = c3467 * T::constant(100.0);
+            let c3697: T = c3469 * T::constant(100.0);
+            let c3702: T = c3471 * T::constant(100.0);
+            let c3709: T = c3472 * T::constant(100.0);
+            let c3718: T = c3473 * T::constant(100.0);
+            let c3729: T = c3476 * T::constant(100.0);
+            let c3742: T = c3479 * T::constant(100.0);
+            let c3757: T = self.obs[19][2] - reference.track[19][2];
+            let c3759: T = T::constant(-0.06666666666666668) * c3757;
+            let c3760: T = c13 + uprev[0] * T::constant(-0.02)
+                + c0 * T::constant(0.041999999999999996) + c23 + c74 * c76 + c87 * c88
+                + c142 * c143 + c172 * c173 + c261 * c262 + c315 * c316 + c442 * c443
+                + c503 * c504 + c634 * c635 + c695 * c696 + c826 * c827 + c887 * c888
+                + c1018 * c1019 + c1079 * c1080 + c1210 * c1211 + c1271 * c1272
+                + c1402 * c1403 + c1463 * c1464 + c1594 * c1595 + c1655 * c1656
+                + c1786 * c1787 + c1847 * c1848 + c1978 * c1979 + c2039 * c2040
+                + c2170 * c2171 + c2231 * c2232 + c2362 * c2363 + c2423 * c2424
+                + c2554 * c2555 + c2615 * c2616 + c2746 * c2747 + c2807 * c2808
+                + c2938 * c2939 + c2999 * c3000 + c3130 * c3131 + c3191 * c3192
+                + c3322 * c3323 + c3383 * c3384 + c3514 * c3515 + c3575 * c3576
+                + c3514 * c3637 + c3575 * c3697 + c3759;
+            let c3762: T = T::constant(0.041999999999999996) + c50 * c76 + c52 * c88
+                + c113 * c143 + c117 * c173 + c218 * c262 + c224 * c316 + c389 * c443
+                + c399 * c504 + c577 * c635 + c589 * c696 + c769 * c827 + c781 * c888
+                + c961 * c1019 + c973 * c1080 + c1153 * c1211 + c1165 * c1272
+                + c1345 * c1403 + c1357 * c1464 + c1537 * c1595 + c1549 * c1656
+                + c1729 * c1787 + c1741 * c1848 + c1921 * c1979 + c1933 * c2040
+                + c2113 * c2171 + c2125 * c2232 + c2305 * c2363 + c2317 * c2424
+                + c2497 * c2555 + c2509 * c2616 + c2689 * c2747 + c2701 * c2808
+                + c2881 * c2939 + c2893 * c3000 + c3073 * c3131 + c3085 * c3192
+                + c3265 * c3323 + c3277 * c3384 + c3457 * c3515 + c3469 * c3576
+                + c3457 * c3637 + c3469 * c3697 + T::constant(0.0011111111111111115);
+            let c3763: T = T::constant(0.06666666666666668) * c3757;
+            let c3764: T = c17 + uprev[1] * T::constant(-0.02)
+                + c1 * T::constant(0.041999999999999996) + c27 + c74 * c81 + c87 * c93
+                + c142 * c148 + c172 * c178 + c261 * c267 + c315 * c321 + c442 * c448
+                + c503 * c509 + c634 * c640 + c695 * c701 + c826 * c832 + c887 * c893
+                + c1018 * c1024 + c1079 * c1085 + c1210 * c1216 + c1271 * c1277
+                + c1402 * c1408 + c1463 * c1469 + c1594 * c1600 + c1655 * c1661
+                + c1786 * c1792 + c1847 * c1853 + c1978 * c1984 + c2039 * c2045
+                + c2170 * c2176 + c2231 * c2237 + c2362 * c2368 + c2423 * c2429
+                + c2554 * c2560 + c2615 * c2621 + c2746 * c2752 + c2807 * c2813
+                + c2938 * c2944 + c2999 * c3005 + c3130 * c3136 + c3191 * c3197
+                + c3322 * c3328 + c3383 * c3389 + c3514 * c3520 + c3575 * c3581
+                + c3514 * c3642 + c3575 * c3702 + c3763;
+            let c3766: T = c50 * c81 + c52 * c93 + c113 * c148 + c117 * c178
+                + c218 * c267 + c224 * c321 + c389 * c448 + c399 * c509 + c577 * c640
+                + c589 * c701 + c769 * c832 + c781 * c893 + c961 * c1024 + c973 * c1085
+                + c1153 * c1216 + c1165 * c1277 + c1345 * c1408 + c1357 * c1469
+                + c1537 * c1600 + c1549 * c1661 + c1729 * c1792 + c1741 * c1853
+                + c1921 * c1984 + c1933 * c2045 + c2113 * c2176 + c2125 * c2237
+                + c2305 * c2368 + c2317 * c2429 + c2497 * c2560 + c2509 * c2621
+                + c2689 * c2752 + c2701 * c2813 + c2881 * c2944 + c2893 * c3005
+                + c3073 * c3136 + c3085 * c3197 + c3265 * c3328 + c3277 * c3389
+                + c3457 * c3520 + c3469 * c3581 + c3457 * c3642 + c3469 * c3702
+                + T::constant(-0.0011111111111111115);
+            let c3767: T = T::constant(0.041999999999999996) + c51 * c81 + c53 * c93
+                + c115 * c148 + c119 * c178 + c220 * c267 + c226 * c321 + c391 * c448
+                + c401 * c509 + c579 * c640 + c591 * c701 + c771 * c832 + c783 * c893
+                + c963 * c1024 + c975 * c1085 + c1155 * c1216 + c1167 * c1277
+                + c1347 * c1408 + c1359 * c1469 + c1539 * c1600 + c1551 * c1661
+                + c1731 * c1792 + c1743 * c1853 + c1923 * c1984 + c1935 * c2045
+                + c2115 * c2176 + c2127 * c2237 + c2307 * c2368 + c2319 * c2429
+                + c2499 * c2560 + c2511 * c2621 + c2691 * c2752 + c2703 * c2813
+                + c2883 * c2944 + c2895 * c3005 + c3075 * c3136 + c3087 * c3197
+                + c3267 * c3328 + c3279 * c3389 + c3459 * c3520 + c3471 * c3581
+                + c3459 * c3642 + c3471 * c3702 + T::constant(0.0011111111111111115);
+            let c3768: T = c13 + c0 * T::constant(-0.02)
+                + c2 * T::constant(0.041999999999999996) + c4 * T::constant(-0.02)
+                + c142 * c155 + c172 * c185 + c261 * c274 + c315 * c328 + c442 * c455
+                + c503 * c516 + c634 * c647 + c695 * c708 + c826 * c839 + c887 * c900
+                + c1018 * c1031 + c1079 * c1092 + c1210 * c1223 + c1271 * c1284
+                + c1402 * c1415 + c1463 * c1476 + c1594 * c1607 + c1655 * c1668
+                + c1786 * c1799 + c1847 * c1860 + c1978 * c1991 + c2039 * c2052
+                + c2170 * c2183 + c2231 * c2244 + c2362 * c2375 + c2423 * c2436
+                + c2554 * c2567 + c2615 * c2628 + c2746 * c2759 + c2807 * c2820
+                + c2938 * c2951 + c2999 * c3012 + c3130 * c3143 + c3191 * c3204
+                + c3322 * c3335 + c3383 * c3396 + c3514 * c3527 + c3575 * c3588
+                + c3514 * c3649 + c3575 * c3709 + c3759;
+            let c3769: T = T::constant(-0.02) + c113 * c155 + c117 * c185 + c218 * c274
+                + c224 * c328 + c389 * c455 + c399 * c516 + c577 * c647 + c589 * c708
+                + c769 * c839 + c781 * c900 + c961 * c1031 + c973 * c1092 + c1153 * c1223
+                + c1165 * c1284 + c1345 * c1415 + c1357 * c1476 + c1537 * c1607
+                + c1549 * c1668 + c1729 * c1799 + c1741 * c1860 + c1921 * c1991
+                + c1933 * c2052 + c2113 * c2183 + c2125 * c2244 + c2305 * c2375
+                + c2317 * c2436 + c2497 * c2567 + c2509 * c2628 + c2689 * c2759
+                + c2701 * c2820 + c2881 * c2951 + c2893 * c3012 + c3073 * c3143
+                + c3085 * c3204 + c3265 * c3335 + c3277 * c3396 + c3457 * c3527
+                + c3469 * c3588 + c3457 * c3649 + c3469 * c3709
+                + T::constant(0.0011111111111111115);
+            let c3770: T = c115 * c155 + c119 * c185 + c220 * c274 + c226 * c328
+                + c391 * c455 + c401 * c516 + c579 * c647 + c591 * c708 + c771 * c839
+                + c783 * c900 + c963 * c1031 + c975 * c1092 + c1155 * c1223
+                + c1167 * c1284 + c1347 * c1415 + c1359 * c1476 + c1539 * c1607
+                + c1551 * c1668 + c1731 * c1799 + c1743 * c1860 + c1923 * c1991
+                + c1935 * c2052 + c2115 * c2183 + c2127 * c2244 + c2307 * c2375
+                + c2319 * c2436 + c2499 * c2567 + c2511 * c2628 + c2691 * c2759
+                + c2703 * c2820 + c2883 * c2951 + c2895 * c3012 + c3075 * c3143
+                + c3087 * c3204 + c3267 * c3335 + c3279 * c3396 + c3459 * c3527
+                + c3471 * c3588 + c3459 * c3649 + c3471 * c3709
+                + T::constant(-0.0011111111111111115);
+            let c3771: T = T::constant(0.041999999999999996) + c102 * c155 + c104 * c185
+                + c221 * c274 + c227 * c328 + c392 * c455 + c402 * c516 + c580 * c647
+                + c592 * c708 + c772 * c839 + c784 * c900 + c964 * c1031 + c976 * c1092
+                + c1156 * c1223 + c1168 * c1284 + c1348 * c1415 + c1360 * c1476
+                + c1540 * c1607 + c1552 * c1668 + c1732 * c1799 + c1744 * c1860
+                + c1924 * c1991 + c1936 * c2052 + c2116 * c2183 + c2128 * c2244
+                + c2308 * c2375 + c2320 * c2436 + c2500 * c2567 + c2512 * c2628
+                + c2692 * c2759 + c2704 * c2820 + c2884 * c2951 + c2896 * c3012
+                + c3076 * c3143 + c3088 * c3204 + c3268 * c3335 + c3280 * c3396
+                + c3460 * c3527 + c3472 * c3588 + c3460 * c3649 + c3472 * c3709
+                + T::constant(0.0011111111111111115);
+            let c3772: T = c17 + c1 * T::constant(-0.02)
+                + c3 * T::constant(0.041999999999999996) + c5 * T::constant(-0.02)
+                + c142 * c163 + c172 * c194 + c261 * c283 + c315 * c337 + c442 * c464
+                + c503 * c525 + c634 * c656 + c695 * c717 + c826 * c848 + c887 * c909
+                + c1018 * c1040 + c1079 * c1101 + c1210 * c1232 + c1271 * c1293
+                + c1402 * c1424 + c1463 * c1485 + c1594 * c1616 + c1655 * c1677
+                + c1786 * c1808 + c1847 * c1869 + c1978 * c2000 + c2039 * c2061
+                + c2170 * c2192 + c2231 * c2253 + c2362 * c2384 + c2423 * c2445
+                + c2554 * c2576 + c2615 * c2637 + c2746 * c2768 + c2807 * c2829
+                + c2938 * c2960 + c2999 * c3021 + c3130 * c3152 + c3191 * c3213
+                + c3322 * c3344 + c3383 * c3405 + c3514 * c3536 + c3575 * c3597
+                + c3514 * c3658 + c3575 * c3718 + c3763;
+            let c3773: T = c113 * c163 + c117 * c194 + c218 * c283 + c224 * c337
+                + c389 * c464 + c399 * c525 + c577 * c656 + c589 * c717 + c769 * c848
+                + c781 * c909 + c961 * c1040 + c973 * c1101 + c1153 * c1232
+                + c1165 * c1293 + c1345 * c1424 + c1357 * c1485 + c1537 * c1616
+                + c1549 * c1677 + c1729 * c1808 + c1741 * c1869 + c1921 * c2000
+                + c1933 * c2061 + c2113 * c2192 + c2125 * c2253 + c2305 * c2384
+                + c2317 * c2445 + c2497 * c2576 + c2509 * c2637 + c2689 * c2768
+                + c2701 * c2829 + c2881 * c2960 + c2893 * c3021 + c3073 * c3152
+                + c3085 * c3213 + c3265 * c3344 + c3277 * c3405 + c3457 * c3536
+                + c3469 * c3597 + c3457 * c3658 + c3469 * c3718
+                + T::constant(-0.0011111111111111115);
+            let c3774: T = T::constant(-0.02) + c115 * c163 + c119 * c194 + c220 * c283
+                + c226 * c337 + c391 * c464 + c401 * c525 + c579 * c656 + c591 * c717
+                + c771 * c848 + c783 * c909 + c963 * c1040 + c975 * c1101 + c1155 * c1232
+                + c1167 * c1293 + c1347 * c1424 + c1359 * c1485 + c1539 * c1616
+                + c1551 * c1677 + c1731 * c1808 + c1743 * c1869 + c1923 * c2000
+                + c1935 * c2061 + c2115 * c2192 + c2127 * c2253 + c2307 * c2384
+                + c2319 * c2445 + c2499 * c2576 + c2511 * c2637 + c2691 * c2768
+                + c2703 * c2829 + c2883 * c2960 + c2895 * c3021 + c3075 * c3152
+                + c3087 * c3213 + c3267 * c3344 + c3279 * c3405 + c3459 * c3536
+                + c3471 * c3597 + c3459 * c3658 + c3471 * c3718
+                + T::constant(0.0011111111111111115);
+            let c3775: T = c102 * c163 + c104 * c194 + c221 * c283 + c227 * c337
+                + c392 * c464 + c402 * c525 + c580 * c656 + c592 * c717 + c772 * c848
+                + c784 * c909 + c964 * c1040 + c976 * c1101 + c1156 * c1232
+                + c1168 * c1293 + c1348 * c1424 + c1360 * c1485 + c1540 * c1616
+                + c1552 * c1677 + c1732 * c1808 + c1744 * c1869 + c1924 * c2000
+                + c1936 * c2061 + c2116 * c2192 + c2128 * c2253 + c2308 * c2384
+                + c2320 * c2445 + c2500 * c2576 + c2512 * c2637 + c2692 * c2768
+                + c2704 * c2829 + c2884 * c2960 + c2896 * c3021 + c3076 * c3152
+                + c3088 * c3213 + c3268 * c3344 + c3280 * c3405 + c3460 * c3536
+                + c3472 * c3597 + c3460 * c3658 + c3472 * c3718
+                + T::constant(-0.0011111111111111115);
+            let c3776: T = T::constant(0.041999999999999996) + c103 * c163 + c105 * c194
+                + c222 * c283 + c228 * c337 + c393 * c464 + c403 * c525 + c581 * c656
+                + c593 * c717 + c773 * c848 + c785 * c909 + c965 * c1040 + c977 * c1101
+                + c1157 * c1232 + c1169 * c1293 + c1349 * c1424 + c1361 * c1485
+                + c1541 * c1616 + c1553 * c1677 + c1733 * c1808 + c1745 * c1869
+                + c1925 * c2000 + c1937 * c2061 + c2117 * c2192 + c2129 * c2253
+                + c2309 * c2384 + c2321 * c2445 + c2501 * c2576 + c2513 * c2637
+                + c2693 * c2768 + c2705 * c2829 + c2885 * c2960 + c2897 * c3021
+                + c3077 * c3152 + c3089 * c3213 + c3269 * c3344 + c3281 * c3405
+                + c3461 * c3536 + c3473 * c3597 + c3461 * c3658 + c3473 * c3718
+                + T::constant(0.0011111111111111115);
+            let c3779: T = c13 + c23 + c4 * T::constant(0.022) + c261 * c294
+                + c315 * c348 + c442 * c475 + c503 * c536 + c634 * c667 + c695 * c728
+                + c826 * c859 + c887 * c920 + c1018 * c1051 + c1079 * c1112
+                + c1210 * c1243 + c1271 * c1304 + c1402 * c1435 + c1463 * c1496
+                + c1594 * c1627 + c1655 * c1688 + c1786 * c1819 + c1847 * c1880
+                + c1978 * c2011 + c2039 * c2072 + c2170 * c2203 + c2231 * c2264
+                + c2362 * c2395 + c2423 * c2456 + c2554 * c2587 + c2615 * c2648
+                + c2746 * c2779 + c2807 * c2840 + c2938 * c2971 + c2999 * c3032
+                + c3130 * c3163 + c3191 * c3224 + c3322 * c3355 + c3383 * c3416
+                + c3514 * c3547 + c3575 * c3608 + c3514 * c3669 + c3575 * c3729
+                + c3757 * T::constant(-1.2);
+            let c3781: T = c218 * c294 + c224 * c348 + c389 * c475 + c399 * c536
+                + c577 * c667 + c589 * c728 + c769 * c859 + c781 * c920 + c961 * c1051
+                + c973 * c1112 + c1153 * c1243 + c1165 * c1304 + c1345 * c1435
+                + c1357 * c1496 + c1537 * c1627 + c1549 * c1688 + c1729 * c1819
+                + c1741 * c1880 + c1921 * c2011 + c1933 * c2072 + c2113 * c2203
+                + c2125 * c2264 + c2305 * c2395 + c2317 * c2456 + c2497 * c2587
+                + c2509 * c2648 + c2689 * c2779 + c2701 * c2840 + c2881 * c2971
+                + c2893 * c3032 + c3073 * c3163 + c3085 * c3224 + c3265 * c3355
+                + c3277 * c3416 + c3457 * c3547 + c3469 * c3608 + c3457 * c3669
+                + c3469 * c3729 + T::constant(0.020000000000000004);
+            let c3783: T = c220 * c294 + c226 * c348 + c391 * c475 + c401 * c536
+                + c579 * c667 + c591 * c728 + c771 * c859 + c783 * c920 + c963 * c1051
+                + c975 * c1112 + c1155 * c1243 + c1167 * c1304 + c1347 * c1435
+                + c1359 * c1496 + c1539 * c1627 + c1551 * c1688 + c1731 * c1819
+                + c1743 * c1880 + c1923 * c2011 + c1935 * c2072 + c2115 * c2203
+                + c2127 * c2264 + c2307 * c2395 + c2319 * c2456 + c2499 * c2587
+                + c2511 * c2648 + c2691 * c2779 + c2703 * c2840 + c2883 * c2971
+                + c2895 * c3032 + c3075 * c3163 + c3087 * c3224 + c3267 * c3355
+                + c3279 * c3416 + c3459 * c3547 + c3471 * c3608 + c3459 * c3669
+                + c3471 * c3729 + T::constant(-0.020000000000000004);
+            let c3784: T = T::constant(-0.02) + c221 * c294 + c227 * c348 + c392 * c475
+                + c402 * c536 + c580 * c667 + c592 * c728 + c772 * c859 + c784 * c920
+                + c964 * c1051 + c976 * c1112 + c1156 * c1243 + c1168 * c1304
+                + c1348 * c1435 + c1360 * c1496 + c1540 * c1627 + c1552 * c1688
+                + c1732 * c1819 + c1744 * c1880 + c1924 * c2011 + c1936 * c2072
+                + c2116 * c2203 + c2128 * c2264 + c2308 * c2395 + c2320 * c2456
+                + c2500 * c2587 + c2512 * c2648 + c2692 * c2779 + c2704 * c2840
+                + c2884 * c2971 + c2896 * c3032 + c3076 * c3163 + c3088 * c3224
+                + c3268 * c3355 + c3280 * c3416 + c3460 * c3547 + c3472 * c3608
+                + c3460 * c3669 + c3472 * c3729 + T::constant(0.020000000000000004);
+            let c3785: T = c222 * c294 + c228 * c348 + c393 * c475 + c403 * c536
+                + c581 * c667 + c593 * c728 + c773 * c859 + c785 * c920 + c965 * c1051
+                + c977 * c1112 + c1157 * c1243 + c1169 * c1304 + c1349 * c1435
+                + c1361 * c1496 + c1541 * c1627 + c1553 * c1688 + c1733 * c1819
+                + c1745 * c1880 + c1925 * c2011 + c1937 * c2072 + c2117 * c2203
+                + c2129 * c2264 + c2309 * c2395 + c2321 * c2456 + c2501 * c2587
+                + c2513 * c2648 + c2693 * c2779 + c2705 * c2840 + c2885 * c2971
+                + c2897 * c3032 + c3077 * c3163 + c3089 * c3224 + c3269 * c3355
+                + c3281 * c3416 + c3461 * c3547 + c3473 * c3608 + c3461 * c3669
+                + c3473 * c3729 + T::constant(-0.020000000000000004);
+            let c3787: T = T::constant(0.022) + c207 * c294 + c209 * c348 + c395 * c475
+                + c405 * c536 + c584 * c667 + c596 * c728 + c776 * c859 + c788 * c920
+                + c968 * c1051 + c980 * c1112 + c1160 * c1243 + c1172 * c1304
+                + c1352 * c1435 + c1364 * c1496 + c1544 * c1627 + c1556 * c1688
+                + c1736 * c1819 + c1748 * c1880 + c1928 * c2011 + c1940 * c2072
+                + c2120 * c2203 + c2132 * c2264 + c2312 * c2395 + c2324 * c2456
+                + c2504 * c2587 + c2516 * c2648 + c2696 * c2779 + c2708 * c2840
+                + c2888 * c2971 + c2900 * c3032 + c3080 * c3163 + c3092 * c3224
+                + c3272 * c3355 + c3284 * c3416 + c3464 * c3547 + c3476 * c3608
+                + c3464 * c3669 + c3476 * c3729 + T::constant(0.36);
+            let c3790: T = c17 + c27 + c5 * T::constant(0.022) + c261 * c304
+                + c315 * c361 + c442 * c488 + c503 * c549 + c634 * c680 + c695 * c741
+                + c826 * c872 + c887 * c933 + c1018 * c1064 + c1079 * c1125
+                + c1210 * c1256 + c1271 * c1317 + c1402 * c1448 + c1463 * c1509
+                + c1594 * c1640 + c1655 * c1701 + c1786 * c1832 + c1847 * c1893
+                + c1978 * c2024 + c2039 * c2085 + c2170 * c2216 + c2231 * c2277
+                + c2362 * c2408 + c2423 * c2469 + c2554 * c2600 + c2615 * c2661
+                + c2746 * c2792 + c2807 * c2853 + c2938 * c2984 + c2999 * c3045
+                + c3130 * c3176 + c3191 * c3237 + c3322 * c3368 + c3383 * c3429
+                + c3514 * c3560 + c3575 * c3621 + c3514 * c3682 + c3575 * c3742
+                + c3757 * T::constant(1.2);
+            let c3791: T = c218 * c304 + c224 * c361 + c389 * c488 + c399 * c549
+                + c577 * c680 + c589 * c741 + c769 * c872 + c781 * c933 + c961 * c1064
+                + c973 * c1125 + c1153 * c1256 + c1165 * c1317 + c1345 * c1448
+                + c1357 * c1509 + c1537 * c1640 + c1549 * c1701 + c1729 * c1832
+                + c1741 * c1893 + c1921 * c2024 + c1933 * c2085 + c2113 * c2216
+                + c2125 * c2277 + c2305 * c2408 + c2317 * c2469 + c2497 * c2600
+                + c2509 * c2661 + c2689 * c2792 + c2701 * c2853 + c2881 * c2984
+                + c2893 * c3045 + c3073 * c3176 + c3085 * c3237 + c3265 * c3368
+                + c3277 * c3429 + c3457 * c3560 + c3469 * c3621 + c3457 * c3682
+                + c3469 * c3742 + T::constant(-0.020000000000000004);
+            let c3792: T = c220 * c304 + c226 * c361 + c391 * c488 + c401 * c549
+                + c579 * c680 + c591 * c741 + c771 * c872 + c783 * c933 + c963 * c1064
+                + c975 * c1125 + c1155 * c1256 + c1167 * c1317 + c1347 * c1448
+                + c1359 * c1509 + c1539 * c1640 + c1551 * c1701 + c1731 * c1832
+                + c1743 * c1893 + c1923 * c2024 + c1935 * c2085 + c2115 * c2216
+                + c2127 * c2277 + c2307 * c2408 + c2319 * c2469 + c2499 * c2600
+                + c2511 * c2661 + c2691 * c2792 + c2703 * c2853 + c2883 * c2984
+                + c2895 * c3045 + c3075 * c3176 + c3087 * c3237 + c3267 * c3368
+                + c3279 * c3429 + c3459 * c3560 + c3471 * c3621 + c3459 * c3682
+                + c3471 * c3742 + T::constant(0.020000000000000004);
+            let c3793: T = c221 * c304 + c227 * c361 + c392 * c488 + c402 * c549
+                + c580 * c680 + c592 * c741 + c772 * c872 + c784 * c933 + c964 * c1064
+                + c976 * c1125 + c1156 * c1256 + c1168 * c1317 + c1348 * c1448
+                + c1360 * c1509 + c1540 * c1640 + c1552 * c1701 + c1732 * c1832
+                + c1744 * c1893 + c1924 * c2024 + c1936 * c2085 + c2116 * c2216
+                + c2128 * c2277 + c2308 * c2408 + c2320 * c2469 + c2500 * c2600
+                + c2512 * c2661 + c2692 * c2792 + c2704 * c2853 + c2884 * c2984
+                + c2896 * c3045 + c3076 * c3176 + c3088 * c3237 + c3268 * c3368
+                + c3280 * c3429 + c3460 * c3560 + c3472 * c3621 + c3460 * c3682
+                + c3472 * c3742 + T::constant(-0.020000000000000004);
+            let c3794: T = T::constant(-0.02) + c222 * c304 + c228 * c361 + c393 * c488
+                + c403 * c549 + c581 * c680 + c593 * c741 + c773 * c872 + c785 * c933
+                + c965 * c1064 + c977 * c1125 + c1157 * c1256 + c1169 * c1317
+                + c1349 * c1448 + c1361 * c1509 + c1541 * c1640 + c1553 * c1701
+                + c1733 * c1832 + c1745 * c1893 + c1925 * c2024 + c1937 * c2085
+                + c2117 * c2216 + c2129 * c2277 + c2309 * c2408 + c2321 * c2469
+                + c2501 * c2600 + c2513 * c2661 + c2693 * c2792 + c2705 * c2853
+                + c2885 * c2984 + c2897 * c3045 + c3077 * c3176 + c3089 * c3237
+                + c3269 * c3368 + c3281 * c3429 + c3461 * c3560 + c3473 * c3621
+                + c3461 * c3682 + c3473 * c3742 + T::constant(0.020000000000000004);
+            let c3796: T = c207 * c304 + c209 * c361 + c395 * c488 + c405 * c549
+                + c584 * c680 + c596 * c741 + c776 * c872 + c788 * c933 + c968 * c1064
+                + c980 * c1125 + c1160 * c1256 + c1172 * c1317 + c1352 * c1448
+                + c1364 * c1509 + c1544 * c1640 + c1556 * c1701 + c1736 * c1832
+                + c1748 * c1893 + c1928 * c2024 + c1940 * c2085 + c2120 * c2216
+                + c2132 * c2277 + c2312 * c2408 + c2324 * c2469 + c2504 * c2600
+                + c2516 * c2661 + c2696 * c2792 + c2708 * c2853 + c2888 * c2984
+                + c2900 * c3045 + c3080 * c3176 + c3092 * c3237 + c3272 * c3368
+                + c3284 * c3429 + c3464 * c3560 + c3476 * c3621 + c3464 * c3682
+                + c3476 * c3742 + T::constant(-0.36);
+            let c3797: T = T::constant(0.022) + c208 * c304 + c210 * c361 + c397 * c488
+                + c407 * c549 + c587 * c680 + c599 * c741 + c779 * c872 + c791 * c933
+                + c971 * c1064 + c983 * c1125 + c1163 * c1256 + c1175 * c1317
+                + c1355 * c1448 + c1367 * c1509 + c1547 * c1640 + c1559 * c1701
+                + c1739 * c1832 + c1751 * c1893 + c1931 * c2024 + c1943 * c2085
+                + c2123 * c2216 + c2135 * c2277 + c2315 * c2408 + c2327 * c2469
+                + c2507 * c2600 + c2519 * c2661 + c2699 * c2792 + c2711 * c2853
+                + c2891 * c2984 + c2903 * c3045 + c3083 * c3176 + c3095 * c3237
+                + c3275 * c3368 + c3287 * c3429 + c3467 * c3560 + c3479 * c3621
+                + c3467 * c3682 + c3479 * c3742 + T::constant(0.36);
+            qp.h[0][0] = c3762;
+            qp.h[1][0] = c3766;
+            qp.h[0][1] = c3766;
+            qp.h[1][1] = c3767;
+            qp.h[2][0] = c3769;
+            qp.h[0][2] = c3769;
+            qp.h[2][1] = c3770;
+            qp.h[1][2] = c3770;
+            qp.h[2][2] = c3771;
+            qp.h[3][0] = c3773;
+            qp.h[0][3] = c3773;
+            qp.h[3][1] = c3774;
+            qp.h[1][3] = c3774;
+            qp.h[3][2] = c3775;
+            qp.h[2][3] = c3775;
+            qp.h[3][3] = c3776;
+            qp.h[4][0] = c3781;
+            qp.h[0][4] = c3781;
+            qp.h[4][1] = c3783;
+            qp.h[1][4] = c3783;
+            qp.h[4][2] = c3784;
+            qp.h[2][4] = c3784;
+            qp.h[4][3] = c3785;
+            qp.h[3][4] = c3785;
+            qp.h[4][4] = c3787;
+            qp.h[5][0] = c3791;
+            qp.h[0][5] = c3791;
+            qp.h[5][1] = c3792;
+            qp.h[1][5] = c3792;
+            qp.h[5][2] = c3793;
+            qp.h[2][5] = c3793;
+            qp.h[5][3] = c3794;
+            qp.h[3][5] = c3794;
+            qp.h[5][4] = c3796;
+            qp.h[4][5] = c3796;
+            qp.h[5][5] = c3797;
+            qp.g[0] = c3760;
+            qp.g[1] = c3764;
+            qp.g[2] = c3768;
+            qp.g[3] = c3772;
+            qp.g[4] = c3779;
+            qp.g[5] = c3790;
         }
     }
     #[inline(always)]
@@ -4072,14 +1617,8 @@ for DiffDriveKernels<T> {
     ) {
         let p = params.scalars();
         let uprev = reference.previous_input.to_array();
-        let lo: [T; 2usize] = [
-            <T as ::mpc_runtime::Scalar>::constant(-10.0),
-            <T as ::mpc_runtime::Scalar>::constant(-10.0),
-        ];
-        let hi: [T; 2usize] = [
-            <T as ::mpc_runtime::Scalar>::constant(10.0),
-            <T as ::mpc_runtime::Scalar>::constant(10.0),
-        ];
+        let lo: [T; 2usize] = [T::constant(-10.0), T::constant(-10.0)];
+        let hi: [T; 2usize] = [T::constant(10.0), T::constant(10.0)];
         for j in 0..3usize {
             for i in 0..2usize {
                 qp.lb[j * 2usize + i] = lo[i];
@@ -4088,52 +1627,38 @@ for DiffDriveKernels<T> {
         }
         qp.lb[0usize] = ::mpc_runtime::Real::max(
             qp.lb[0usize],
-            uprev[0usize] + <T as ::mpc_runtime::Scalar>::constant(-4.0),
+            uprev[0usize] + T::constant(-4.0),
         );
         for j in 1..3usize {
-            qp.lba[0usize + (j - 1) * 2usize + 0usize] = <T as ::mpc_runtime::Scalar>::constant(
-                -4.0,
-            );
+            qp.lba[0usize + (j - 1) * 2usize + 0usize] = T::constant(-4.0);
         }
         qp.ub[0usize] = ::mpc_runtime::Real::min(
             qp.ub[0usize],
-            uprev[0usize] + <T as ::mpc_runtime::Scalar>::constant(4.0),
+            uprev[0usize] + T::constant(4.0),
         );
         for j in 1..3usize {
-            qp.uba[0usize + (j - 1) * 2usize + 0usize] = <T as ::mpc_runtime::Scalar>::constant(
-                4.0,
-            );
+            qp.uba[0usize + (j - 1) * 2usize + 0usize] = T::constant(4.0);
         }
         qp.lb[1usize] = ::mpc_runtime::Real::max(
             qp.lb[1usize],
-            uprev[1usize] + <T as ::mpc_runtime::Scalar>::constant(-4.0),
+            uprev[1usize] + T::constant(-4.0),
         );
         for j in 1..3usize {
-            qp.lba[0usize + (j - 1) * 2usize + 1usize] = <T as ::mpc_runtime::Scalar>::constant(
-                -4.0,
-            );
+            qp.lba[0usize + (j - 1) * 2usize + 1usize] = T::constant(-4.0);
         }
         qp.ub[1usize] = ::mpc_runtime::Real::min(
             qp.ub[1usize],
-            uprev[1usize] + <T as ::mpc_runtime::Scalar>::constant(4.0),
+            uprev[1usize] + T::constant(4.0),
         );
         for j in 1..3usize {
-            qp.uba[0usize + (j - 1) * 2usize + 1usize] = <T as ::mpc_runtime::Scalar>::constant(
-                4.0,
-            );
+            qp.uba[0usize + (j - 1) * 2usize + 1usize] = T::constant(4.0);
         }
     }
     fn increment_limits(params: &DiffDriveParams<T>) -> [(T, T); 2usize] {
         let p = params.scalars();
         let (lo, hi): ([T; 2usize], [T; 2usize]) = (
-            [
-                <T as ::mpc_runtime::Scalar>::constant(-4.0),
-                <T as ::mpc_runtime::Scalar>::constant(-4.0),
-            ],
-            [
-                <T as ::mpc_runtime::Scalar>::constant(4.0),
-                <T as ::mpc_runtime::Scalar>::constant(4.0),
-            ],
+            [T::constant(-4.0), T::constant(-4.0)],
+            [T::constant(4.0), T::constant(4.0)],
         );
         ::core::array::from_fn(|i| (lo[i], hi[i]))
     }
@@ -4162,16 +1687,16 @@ for DiffDriveKernels<T> {
             self.jac[k] = jac;
             let (obs, obs_jac) = DiffDrive::observe(&next, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             if k == 19usize {
                 let e = obs[0usize] - reference.track[k][0usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(50.0) * e * e;
+                cost += T::constant(50.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(50.0) * e * e;
+                cost += T::constant(50.0) * e * e;
                 let e = obs[2usize] - reference.track[k][2usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(2.0) * e * e;
+                cost += T::constant(2.0) * e * e;
             }
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
@@ -4187,39 +1712,20 @@ for DiffDriveKernels<T> {
         for k in (0..20usize).rev() {
             let obs = &self.obs[k];
             let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
-            dy[0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(20.0)
-                    * (obs[0usize] - reference.track[k][0usize]);
-            dy[1usize]
-                += <T as ::mpc_runtime::Scalar>::constant(20.0)
-                    * (obs[1usize] - reference.track[k][1usize]);
+            dy[0usize] += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
+            dy[1usize] += T::constant(20.0) * (obs[1usize] - reference.track[k][1usize]);
             if k == 19usize {
                 dy[0usize]
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0)
-                        * (obs[0usize] - reference.track[k][0usize]);
+                    += T::constant(100.0) * (obs[0usize] - reference.track[k][0usize]);
                 dy[1usize]
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0)
-                        * (obs[1usize] - reference.track[k][1usize]);
+                    += T::constant(100.0) * (obs[1usize] - reference.track[k][1usize]);
                 dy[2usize]
-                    += <T as ::mpc_runtime::Scalar>::constant(4.0)
-                        * (obs[2usize] - reference.track[k][2usize]);
+                    += T::constant(4.0) * (obs[2usize] - reference.track[k][2usize]);
             }
             let c: [[T; 3usize]; 3usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                ],
+                [T::constant(1.0), T::constant(0.0), T::constant(0.0)],
+                [T::constant(0.0), T::constant(1.0), T::constant(0.0)],
+                [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
             ];
             for o in 0..3usize {
                 for i in 0..3usize {
@@ -4229,10 +1735,7 @@ for DiffDriveKernels<T> {
             let b: [[T; 2usize]; 3usize] = [
                 [self.jac[k][2usize], self.jac[k][3usize]],
                 [self.jac[k][4usize], self.jac[k][5usize]],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(-0.01666666666666667),
-                    <T as ::mpc_runtime::Scalar>::constant(0.01666666666666667),
-                ],
+                [T::constant(-0.01666666666666667), T::constant(0.01666666666666667)],
             ];
             let m = k.min(2usize);
             for i in 0..2usize {
@@ -4241,21 +1744,9 @@ for DiffDriveKernels<T> {
                 }
             }
             let a: [[T; 3usize]; 3usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    self.jac[k][0usize],
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    self.jac[k][1usize],
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                ],
+                [T::constant(1.0), T::constant(0.0), self.jac[k][0usize]],
+                [T::constant(0.0), T::constant(1.0), self.jac[k][1usize]],
+                [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
             ];
             lambda = ::core::array::from_fn(|i| {
                 let mut s = <T as ::mpc_runtime::Real>::ZERO;
@@ -4268,44 +1759,34 @@ for DiffDriveKernels<T> {
         for j in 0..3usize {
             let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
             grad[j * 2usize + 0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.002)
-                    * (moves[j][0usize] - uref[0usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.02)
-                        * (moves[j][0usize] - previous);
+                += T::constant(0.002) * (moves[j][0usize] - uref[0usize])
+                    + T::constant(0.02) * (moves[j][0usize] - previous);
             if j > 0 {
                 grad[(j - 1) * 2usize + 0usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.02)
-                        * (moves[j][0usize] - previous);
+                    -= T::constant(0.02) * (moves[j][0usize] - previous);
             }
         }
         for j in 0..3usize {
             let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
             grad[j * 2usize + 1usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.002)
-                    * (moves[j][1usize] - uref[1usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.02)
-                        * (moves[j][1usize] - previous);
+                += T::constant(0.002) * (moves[j][1usize] - uref[1usize])
+                    + T::constant(0.02) * (moves[j][1usize] - previous);
             if j > 0 {
                 grad[(j - 1) * 2usize + 1usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.02)
-                        * (moves[j][1usize] - previous);
+                    -= T::constant(0.02) * (moves[j][1usize] - previous);
             }
         }
         for j in 0..3usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.001) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.01) * d * d;
+            cost += T::constant(0.001) * e * e + T::constant(0.01) * d * d;
         }
         for j in 0..3usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.001) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.01) * d * d;
+            cost += T::constant(0.001) * e * e + T::constant(0.01) * d * d;
         }
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -4333,33 +1814,29 @@ for DiffDriveKernels<T> {
             states[k] = x;
             let obs = DiffDrive::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             if k == 19usize {
                 let e = obs[0usize] - reference.track[k][0usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(50.0) * e * e;
+                cost += T::constant(50.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(50.0) * e * e;
+                cost += T::constant(50.0) * e * e;
                 let e = obs[2usize] - reference.track[k][2usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(2.0) * e * e;
+                cost += T::constant(2.0) * e * e;
             }
         }
         for j in 0..3usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.001) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.01) * d * d;
+            cost += T::constant(0.001) * e * e + T::constant(0.01) * d * d;
         }
         for j in 0..3usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.001) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.01) * d * d;
+            cost += T::constant(0.001) * e * e + T::constant(0.01) * d * d;
         }
         (cost, states)
     }

@@ -170,15 +170,11 @@ impl DoubleIntegrator {
         u: &[S; 1usize],
         p: &[S; 0usize],
     ) -> [S; 2usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = u[0usize];
-        let t4: S = t1 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t5: S = t0 + t4;
-        let t9: S = t2 * <S as ::mpc_runtime::Scalar>::constant(0.005000000000000001);
-        let t10: S = t5 + t9;
-        let t11: S = t2 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t12: S = t1 + t11;
+        let t1: S = x[1];
+        let t2: S = u[0];
+        let t10: S = x[0] + t1 * S::constant(0.1)
+            + t2 * S::constant(0.005000000000000001);
+        let t12: S = t1 + t2 * S::constant(0.1);
         [t10, t12]
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
@@ -189,15 +185,11 @@ impl DoubleIntegrator {
         u: &[S; 1usize],
         p: &[S; 0usize],
     ) -> [S; 2usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = u[0usize];
-        let t4: S = t1 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t5: S = t0 + t4;
-        let t9: S = t2 * <S as ::mpc_runtime::Scalar>::constant(0.005000000000000001);
-        let t10: S = t5 + t9;
-        let t11: S = t2 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t12: S = t1 + t11;
+        let t1: S = x[1];
+        let t2: S = u[0];
+        let t10: S = x[0] + t1 * S::constant(0.1)
+            + t2 * S::constant(0.005000000000000001);
+        let t12: S = t1 + t2 * S::constant(0.1);
         [t10, t12]
     }
     /// The declared outputs.
@@ -217,15 +209,11 @@ impl DoubleIntegrator {
         u: &[S; 1usize],
         p: &[S; 0usize],
     ) -> ([S; 2usize], [S; 0usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = u[0usize];
-        let t4: S = t1 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t5: S = t0 + t4;
-        let t9: S = t2 * <S as ::mpc_runtime::Scalar>::constant(0.005000000000000001);
-        let t10: S = t5 + t9;
-        let t11: S = t2 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t12: S = t1 + t11;
+        let t1: S = x[1];
+        let t2: S = u[0];
+        let t10: S = x[0] + t1 * S::constant(0.1)
+            + t2 * S::constant(0.005000000000000001);
+        let t12: S = t1 + t2 * S::constant(0.1);
         ([t10, t12], [])
     }
     ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
@@ -235,8 +223,8 @@ impl DoubleIntegrator {
         x: &[S; 2usize],
         p: &[S; 0usize],
     ) -> ([S; 2usize], [S; 0usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
+        let t0: S = x[0];
+        let t1: S = x[1];
         ([t0, t1], [])
     }
     /// The observed quantities alone (what the objective needs).
@@ -246,8 +234,8 @@ impl DoubleIntegrator {
         x: &[S; 2usize],
         p: &[S; 0usize],
     ) -> [S; 2usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
+        let t0: S = x[0];
+        let t1: S = x[1];
         [t0, t1]
     }
 }
@@ -339,28 +327,22 @@ for DoubleIntegratorKernels<T> {
     const GRADIENT_OPERATIONS: usize = DoubleIntegrator::GRADIENT_OPERATIONS;
     const OBJECTIVE_OPERATIONS: usize = DoubleIntegrator::OBJECTIVE_OPERATIONS;
     fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 4usize, 0usize>) {
-        qp.h[0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(9.732500000000009);
-        qp.h[1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(8.918000000000008);
-        qp.h[0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(8.918000000000008);
-        qp.h[1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(8.572000000000008);
-        qp.h[2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(8.305500000000007);
-        qp.h[0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(8.305500000000007);
-        qp.h[2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(7.806500000000007);
-        qp.h[1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(7.806500000000007);
-        qp.h[2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(7.507500000000007);
-        qp.h[3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(59.10900000000003);
-        qp.h[0usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(59.10900000000003);
-        qp.h[3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(55.87900000000002);
-        qp.h[1usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(55.87900000000002);
-        qp.h[3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            52.649000000000015,
-        );
-        qp.h[2usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            52.649000000000015,
-        );
-        qp.h[3usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            408.38699999999994,
-        );
+        qp.h[0][0] = T::constant(9.732500000000009);
+        qp.h[1][0] = T::constant(8.918000000000008);
+        qp.h[0][1] = T::constant(8.918000000000008);
+        qp.h[1][1] = T::constant(8.572000000000008);
+        qp.h[2][0] = T::constant(8.305500000000007);
+        qp.h[0][2] = T::constant(8.305500000000007);
+        qp.h[2][1] = T::constant(7.806500000000007);
+        qp.h[1][2] = T::constant(7.806500000000007);
+        qp.h[2][2] = T::constant(7.507500000000007);
+        qp.h[3][0] = T::constant(59.10900000000003);
+        qp.h[0][3] = T::constant(59.10900000000003);
+        qp.h[3][1] = T::constant(55.87900000000002);
+        qp.h[1][3] = T::constant(55.87900000000002);
+        qp.h[3][2] = T::constant(52.649000000000015);
+        qp.h[2][3] = T::constant(52.649000000000015);
+        qp.h[3][3] = T::constant(408.38699999999994);
     }
     fn check(
         state: &DoubleIntegratorState<T>,
@@ -409,12 +391,12 @@ for DoubleIntegratorKernels<T> {
             finite_model = finite_model & finite(&next) & finite(&obs)
                 & finite(&obs_jac);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(1.0) * e * e;
+            cost += T::constant(1.0) * e * e;
             if k == 19usize {
                 let e = obs[0usize] - reference.track[k][0usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(50.0) * e * e;
+                cost += T::constant(50.0) * e * e;
             }
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
@@ -424,9 +406,7 @@ for DoubleIntegratorKernels<T> {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
         }
         if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -443,487 +423,152 @@ for DoubleIntegratorKernels<T> {
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         {
-            let c0: T = moves[0usize][0usize];
-            let c1: T = moves[1usize][0usize];
-            let c2: T = moves[2usize][0usize];
-            let c3: T = moves[3usize][0usize];
-            let c4: T = uref[0usize];
-            let c9: T = c4 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c10: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.2);
-            let c11: T = c9 + c10;
-            let c12: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.2);
-            let c13: T = c9 + c12;
-            let c14: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.2);
-            let c15: T = c9 + c14;
-            let c16: T = c3 * <T as ::mpc_runtime::Scalar>::constant(0.2);
-            let c17: T = c9 + c16;
-            let c21: T = self.obs[0usize][0usize];
-            let c22: T = self.obs[0usize][1usize];
-            let c23: T = reference.track[0usize][0usize];
-            let c24: T = reference.track[0usize][1usize];
-            let c29: T = c21 - c23;
-            let c32: T = c29
-                * <T as ::mpc_runtime::Scalar>::constant(0.10000000000000002);
-            let c33: T = c11 + c32;
-            let c36: T = c22 - c24;
-            let c38: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c36;
-            let c39: T = c33 + c38;
-            let c42: T = self.obs[1usize][0usize];
-            let c43: T = self.obs[1usize][1usize];
-            let c44: T = reference.track[1usize][0usize];
-            let c45: T = reference.track[1usize][1usize];
-            let c55: T = c42 - c44;
-            let c57: T = c55
-                * <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004);
-            let c58: T = c39 + c57;
-            let c61: T = <T as ::mpc_runtime::Scalar>::constant(0.10000000000000002)
-                * c55;
-            let c62: T = c13 + c61;
-            let c64: T = c43 - c45;
-            let c65: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c64;
-            let c66: T = c58 + c65;
-            let c68: T = c62 + c65;
-            let c70: T = self.obs[2usize][0usize];
-            let c71: T = self.obs[2usize][1usize];
-            let c72: T = reference.track[2usize][0usize];
-            let c73: T = reference.track[2usize][1usize];
-            let c85: T = c70 - c72;
-            let c87: T = c85
-                * <T as ::mpc_runtime::Scalar>::constant(0.5000000000000001);
-            let c88: T = c66 + c87;
-            let c91: T = <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004)
-                * c85;
-            let c92: T = c68 + c91;
-            let c95: T = <T as ::mpc_runtime::Scalar>::constant(0.10000000000000002)
-                * c85;
-            let c96: T = c15 + c95;
-            let c98: T = c71 - c73;
-            let c99: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c98;
-            let c100: T = c88 + c99;
-            let c102: T = c92 + c99;
-            let c104: T = c96 + c99;
-            let c106: T = self.obs[3usize][0usize];
-            let c107: T = self.obs[3usize][1usize];
-            let c108: T = reference.track[3usize][0usize];
-            let c109: T = reference.track[3usize][1usize];
-            let c124: T = c106 - c108;
-            let c126: T = c124
-                * <T as ::mpc_runtime::Scalar>::constant(0.7000000000000001);
-            let c127: T = c100 + c126;
-            let c130: T = <T as ::mpc_runtime::Scalar>::constant(0.5000000000000001)
-                * c124;
-            let c131: T = c102 + c130;
-            let c134: T = <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004)
-                * c124;
-            let c135: T = c104 + c134;
-            let c138: T = <T as ::mpc_runtime::Scalar>::constant(0.10000000000000002)
-                * c124;
-            let c139: T = c17 + c138;
-            let c141: T = c107 - c109;
-            let c142: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c141;
-            let c143: T = c127 + c142;
-            let c145: T = c131 + c142;
-            let c147: T = c135 + c142;
-            let c149: T = c139 + c142;
-            let c151: T = self.obs[4usize][0usize];
-            let c152: T = self.obs[4usize][1usize];
-            let c153: T = reference.track[4usize][0usize];
-            let c154: T = reference.track[4usize][1usize];
-            let c168: T = c151 - c153;
-            let c170: T = c168
-                * <T as ::mpc_runtime::Scalar>::constant(0.9000000000000001);
-            let c171: T = c143 + c170;
-            let c174: T = <T as ::mpc_runtime::Scalar>::constant(0.7000000000000001)
-                * c168;
-            let c175: T = c145 + c174;
-            let c178: T = <T as ::mpc_runtime::Scalar>::constant(0.5000000000000001)
-                * c168;
-            let c179: T = c147 + c178;
-            let c182: T = c168
-                * <T as ::mpc_runtime::Scalar>::constant(0.4000000000000001);
-            let c183: T = c149 + c182;
-            let c191: T = c152 - c154;
-            let c192: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c191;
-            let c193: T = c171 + c192;
-            let c195: T = c175 + c192;
-            let c197: T = c179 + c192;
-            let c200: T = c191 * <T as ::mpc_runtime::Scalar>::constant(0.4);
-            let c201: T = c183 + c200;
-            let c208: T = self.obs[5usize][0usize];
-            let c209: T = self.obs[5usize][1usize];
-            let c210: T = reference.track[5usize][0usize];
-            let c211: T = reference.track[5usize][1usize];
-            let c227: T = c208 - c210;
-            let c229: T = c227 * <T as ::mpc_runtime::Scalar>::constant(1.1);
-            let c230: T = c193 + c229;
-            let c233: T = <T as ::mpc_runtime::Scalar>::constant(0.9000000000000001)
-                * c227;
-            let c234: T = c195 + c233;
-            let c237: T = <T as ::mpc_runtime::Scalar>::constant(0.7000000000000001)
-                * c227;
-            let c238: T = c197 + c237;
-            let c242: T = c227
-                * <T as ::mpc_runtime::Scalar>::constant(0.9000000000000002);
-            let c243: T = c201 + c242;
-            let c252: T = c209 - c211;
-            let c253: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c252;
-            let c254: T = c230 + c253;
-            let c256: T = c234 + c253;
-            let c258: T = c238 + c253;
-            let c261: T = c252
-                * <T as ::mpc_runtime::Scalar>::constant(0.6000000000000001);
-            let c262: T = c243 + c261;
-            let c269: T = self.obs[6usize][0usize];
-            let c270: T = self.obs[6usize][1usize];
-            let c271: T = reference.track[6usize][0usize];
-            let c272: T = reference.track[6usize][1usize];
-            let c289: T = c269 - c271;
-            let c291: T = c289 * <T as ::mpc_runtime::Scalar>::constant(1.3);
-            let c292: T = c254 + c291;
-            let c295: T = <T as ::mpc_runtime::Scalar>::constant(1.1) * c289;
-            let c296: T = c256 + c295;
-            let c298: T = <T as ::mpc_runtime::Scalar>::constant(0.9000000000000001)
-                * c289;
-            let c299: T = c258 + c298;
-            let c303: T = c289
-                * <T as ::mpc_runtime::Scalar>::constant(1.6000000000000003);
-            let c304: T = c262 + c303;
-            let c313: T = c270 - c272;
-            let c314: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c313;
-            let c315: T = c292 + c314;
-            let c317: T = c296 + c314;
-            let c319: T = c299 + c314;
-            let c322: T = c313 * <T as ::mpc_runtime::Scalar>::constant(0.8);
-            let c323: T = c304 + c322;
-            let c329: T = self.obs[7usize][0usize];
-            let c330: T = self.obs[7usize][1usize];
-            let c331: T = reference.track[7usize][0usize];
-            let c332: T = reference.track[7usize][1usize];
-            let c349: T = c329 - c331;
-            let c351: T = c349
-                * <T as ::mpc_runtime::Scalar>::constant(1.5000000000000002);
-            let c352: T = c315 + c351;
-            let c355: T = <T as ::mpc_runtime::Scalar>::constant(1.3) * c349;
-            let c356: T = c317 + c355;
-            let c359: T = <T as ::mpc_runtime::Scalar>::constant(1.1) * c349;
-            let c360: T = c319 + c359;
-            let c363: T = c349
-                * <T as ::mpc_runtime::Scalar>::constant(2.5000000000000004);
-            let c364: T = c323 + c363;
-            let c373: T = c330 - c332;
-            let c374: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c373;
-            let c375: T = c352 + c374;
-            let c377: T = c356 + c374;
-            let c379: T = c360 + c374;
-            let c381: T = c364 + c373;
-            let c386: T = self.obs[8usize][0usize];
-            let c387: T = self.obs[8usize][1usize];
-            let c388: T = reference.track[8usize][0usize];
-            let c389: T = reference.track[8usize][1usize];
-            let c407: T = c386 - c388;
-            let c409: T = c407
-                * <T as ::mpc_runtime::Scalar>::constant(1.7000000000000004);
-            let c410: T = c375 + c409;
-            let c413: T = <T as ::mpc_runtime::Scalar>::constant(1.5000000000000002)
-                * c407;
-            let c414: T = c377 + c413;
-            let c417: T = <T as ::mpc_runtime::Scalar>::constant(1.3) * c407;
-            let c418: T = c379 + c417;
-            let c422: T = c407
-                * <T as ::mpc_runtime::Scalar>::constant(3.600000000000001);
-            let c423: T = c381 + c422;
-            let c432: T = c387 - c389;
-            let c433: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c432;
-            let c434: T = c410 + c433;
-            let c436: T = c414 + c433;
-            let c438: T = c418 + c433;
-            let c441: T = c432 * <T as ::mpc_runtime::Scalar>::constant(1.2);
-            let c442: T = c423 + c441;
-            let c449: T = self.obs[9usize][0usize];
-            let c450: T = self.obs[9usize][1usize];
-            let c451: T = reference.track[9usize][0usize];
-            let c452: T = reference.track[9usize][1usize];
-            let c470: T = c449 - c451;
-            let c472: T = c470
-                * <T as ::mpc_runtime::Scalar>::constant(1.9000000000000006);
-            let c473: T = c434 + c472;
-            let c476: T = <T as ::mpc_runtime::Scalar>::constant(1.7000000000000004)
-                * c470;
-            let c477: T = c436 + c476;
-            let c480: T = <T as ::mpc_runtime::Scalar>::constant(1.5000000000000002)
-                * c470;
-            let c481: T = c438 + c480;
-            let c485: T = c470
-                * <T as ::mpc_runtime::Scalar>::constant(4.900000000000001);
-            let c486: T = c442 + c485;
-            let c495: T = c450 - c452;
-            let c496: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c495;
-            let c497: T = c473 + c496;
-            let c499: T = c477 + c496;
-            let c501: T = c481 + c496;
-            let c504: T = c495 * <T as ::mpc_runtime::Scalar>::constant(1.4);
-            let c505: T = c486 + c504;
-            let c511: T = self.obs[10usize][0usize];
-            let c512: T = self.obs[10usize][1usize];
-            let c513: T = reference.track[10usize][0usize];
-            let c514: T = reference.track[10usize][1usize];
-            let c531: T = c511 - c513;
-            let c533: T = c531
-                * <T as ::mpc_runtime::Scalar>::constant(2.1000000000000005);
-            let c534: T = c497 + c533;
-            let c537: T = <T as ::mpc_runtime::Scalar>::constant(1.9000000000000006)
-                * c531;
-            let c538: T = c499 + c537;
-            let c541: T = <T as ::mpc_runtime::Scalar>::constant(1.7000000000000004)
-                * c531;
-            let c542: T = c501 + c541;
-            let c546: T = c531
-                * <T as ::mpc_runtime::Scalar>::constant(6.400000000000001);
-            let c547: T = c505 + c546;
-            let c556: T = c512 - c514;
-            let c557: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c556;
-            let c558: T = c534 + c557;
-            let c560: T = c538 + c557;
-            let c562: T = c542 + c557;
-            let c565: T = c556
-                * <T as ::mpc_runtime::Scalar>::constant(1.5999999999999999);
-            let c566: T = c547 + c565;
-            let c573: T = self.obs[11usize][0usize];
-            let c574: T = self.obs[11usize][1usize];
-            let c575: T = reference.track[11usize][0usize];
-            let c576: T = reference.track[11usize][1usize];
-            let c594: T = c573 - c575;
-            let c596: T = c594
-                * <T as ::mpc_runtime::Scalar>::constant(2.3000000000000007);
-            let c597: T = c558 + c596;
-            let c600: T = <T as ::mpc_runtime::Scalar>::constant(2.1000000000000005)
-                * c594;
-            let c601: T = c560 + c600;
-            let c604: T = <T as ::mpc_runtime::Scalar>::constant(1.9000000000000006)
-                * c594;
-            let c605: T = c562 + c604;
-            let c609: T = c594
-                * <T as ::mpc_runtime::Scalar>::constant(8.100000000000001);
-            let c610: T = c566 + c609;
-            let c619: T = c574 - c576;
-            let c620: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c619;
-            let c621: T = c597 + c620;
-            let c623: T = c601 + c620;
-            let c625: T = c605 + c620;
-            let c628: T = c619
-                * <T as ::mpc_runtime::Scalar>::constant(1.7999999999999998);
-            let c629: T = c610 + c628;
-            let c636: T = self.obs[12usize][0usize];
-            let c637: T = self.obs[12usize][1usize];
-            let c638: T = reference.track[12usize][0usize];
-            let c639: T = reference.track[12usize][1usize];
-            let c657: T = c636 - c638;
-            let c659: T = c657
-                * <T as ::mpc_runtime::Scalar>::constant(2.500000000000001);
-            let c660: T = c621 + c659;
-            let c663: T = <T as ::mpc_runtime::Scalar>::constant(2.3000000000000007)
-                * c657;
-            let c664: T = c623 + c663;
-            let c667: T = <T as ::mpc_runtime::Scalar>::constant(2.1000000000000005)
-                * c657;
-            let c668: T = c625 + c667;
-            let c672: T = c657
-                * <T as ::mpc_runtime::Scalar>::constant(10.000000000000002);
-            let c673: T = c629 + c672;
-            let c682: T = c637 - c639;
-            let c683: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c682;
-            let c684: T = c660 + c683;
-            let c686: T = c664 + c683;
-            let c688: T = c668 + c683;
-            let c691: T = c682
-                * <T as ::mpc_runtime::Scalar>::constant(1.9999999999999998);
-            let c692: T = c673 + c691;
-            let c699: T = self.obs[13usize][0usize];
-            let c700: T = self.obs[13usize][1usize];
-            let c701: T = reference.track[13usize][0usize];
-            let c702: T = reference.track[13usize][1usize];
-            let c720: T = c699 - c701;
-            let c722: T = c720
-                * <T as ::mpc_runtime::Scalar>::constant(2.700000000000001);
-            let c723: T = c684 + c722;
-            let c726: T = <T as ::mpc_runtime::Scalar>::constant(2.500000000000001)
-                * c720;
-            let c727: T = c686 + c726;
-            let c730: T = <T as ::mpc_runtime::Scalar>::constant(2.3000000000000007)
-                * c720;
-            let c731: T = c688 + c730;
-            let c735: T = c720
-                * <T as ::mpc_runtime::Scalar>::constant(12.100000000000001);
-            let c736: T = c692 + c735;
-            let c745: T = c700 - c702;
-            let c746: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c745;
-            let c747: T = c723 + c746;
-            let c749: T = c727 + c746;
-            let c751: T = c731 + c746;
-            let c754: T = c745
-                * <T as ::mpc_runtime::Scalar>::constant(2.1999999999999997);
-            let c755: T = c736 + c754;
-            let c762: T = self.obs[14usize][0usize];
-            let c763: T = self.obs[14usize][1usize];
-            let c764: T = reference.track[14usize][0usize];
-            let c765: T = reference.track[14usize][1usize];
-            let c783: T = c762 - c764;
-            let c785: T = c783
-                * <T as ::mpc_runtime::Scalar>::constant(2.9000000000000012);
-            let c786: T = c747 + c785;
-            let c789: T = <T as ::mpc_runtime::Scalar>::constant(2.700000000000001)
-                * c783;
-            let c790: T = c749 + c789;
-            let c793: T = <T as ::mpc_runtime::Scalar>::constant(2.500000000000001)
-                * c783;
-            let c794: T = c751 + c793;
-            let c798: T = c783
-                * <T as ::mpc_runtime::Scalar>::constant(14.400000000000002);
-            let c799: T = c755 + c798;
-            let c808: T = c763 - c765;
-            let c809: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c808;
-            let c810: T = c786 + c809;
-            let c812: T = c790 + c809;
-            let c814: T = c794 + c809;
-            let c817: T = c808 * <T as ::mpc_runtime::Scalar>::constant(2.4);
-            let c818: T = c799 + c817;
-            let c825: T = self.obs[15usize][0usize];
-            let c826: T = self.obs[15usize][1usize];
-            let c827: T = reference.track[15usize][0usize];
-            let c828: T = reference.track[15usize][1usize];
-            let c845: T = c825 - c827;
-            let c847: T = c845
-                * <T as ::mpc_runtime::Scalar>::constant(3.1000000000000014);
-            let c848: T = c810 + c847;
-            let c851: T = <T as ::mpc_runtime::Scalar>::constant(2.9000000000000012)
-                * c845;
-            let c852: T = c812 + c851;
-            let c855: T = <T as ::mpc_runtime::Scalar>::constant(2.700000000000001)
-                * c845;
-            let c856: T = c814 + c855;
-            let c860: T = c845
-                * <T as ::mpc_runtime::Scalar>::constant(16.900000000000002);
-            let c861: T = c818 + c860;
-            let c870: T = c826 - c828;
-            let c871: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c870;
-            let c872: T = c848 + c871;
-            let c874: T = c852 + c871;
-            let c876: T = c856 + c871;
-            let c879: T = c870 * <T as ::mpc_runtime::Scalar>::constant(2.6);
-            let c880: T = c861 + c879;
-            let c887: T = self.obs[16usize][0usize];
-            let c888: T = self.obs[16usize][1usize];
-            let c889: T = reference.track[16usize][0usize];
-            let c890: T = reference.track[16usize][1usize];
-            let c909: T = c887 - c889;
-            let c911: T = c909
-                * <T as ::mpc_runtime::Scalar>::constant(3.3000000000000016);
-            let c912: T = c872 + c911;
-            let c915: T = <T as ::mpc_runtime::Scalar>::constant(3.1000000000000014)
-                * c909;
-            let c916: T = c874 + c915;
-            let c919: T = <T as ::mpc_runtime::Scalar>::constant(2.9000000000000012)
-                * c909;
-            let c920: T = c876 + c919;
-            let c924: T = c909 * <T as ::mpc_runtime::Scalar>::constant(19.6);
-            let c925: T = c880 + c924;
-            let c934: T = c888 - c890;
-            let c935: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c934;
-            let c936: T = c912 + c935;
-            let c938: T = c916 + c935;
-            let c940: T = c920 + c935;
-            let c943: T = c934
-                * <T as ::mpc_runtime::Scalar>::constant(2.8000000000000003);
-            let c944: T = c925 + c943;
-            let c951: T = self.obs[17usize][0usize];
-            let c952: T = self.obs[17usize][1usize];
-            let c953: T = reference.track[17usize][0usize];
-            let c954: T = reference.track[17usize][1usize];
-            let c972: T = c951 - c953;
-            let c974: T = c972
-                * <T as ::mpc_runtime::Scalar>::constant(3.5000000000000018);
-            let c975: T = c936 + c974;
-            let c978: T = <T as ::mpc_runtime::Scalar>::constant(3.3000000000000016)
-                * c972;
-            let c979: T = c938 + c978;
-            let c982: T = <T as ::mpc_runtime::Scalar>::constant(3.1000000000000014)
-                * c972;
-            let c983: T = c940 + c982;
-            let c987: T = c972 * <T as ::mpc_runtime::Scalar>::constant(22.5);
-            let c988: T = c944 + c987;
-            let c997: T = c952 - c954;
-            let c998: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c997;
-            let c999: T = c975 + c998;
-            let c1001: T = c979 + c998;
-            let c1003: T = c983 + c998;
-            let c1006: T = c997
-                * <T as ::mpc_runtime::Scalar>::constant(3.0000000000000004);
-            let c1007: T = c988 + c1006;
-            let c1013: T = self.obs[18usize][0usize];
-            let c1014: T = self.obs[18usize][1usize];
-            let c1015: T = reference.track[18usize][0usize];
-            let c1016: T = reference.track[18usize][1usize];
-            let c1033: T = c1013 - c1015;
-            let c1035: T = c1033
-                * <T as ::mpc_runtime::Scalar>::constant(3.700000000000002);
-            let c1036: T = c999 + c1035;
-            let c1039: T = <T as ::mpc_runtime::Scalar>::constant(3.5000000000000018)
-                * c1033;
-            let c1040: T = c1001 + c1039;
-            let c1043: T = <T as ::mpc_runtime::Scalar>::constant(3.3000000000000016)
-                * c1033;
-            let c1044: T = c1003 + c1043;
-            let c1048: T = c1033
-                * <T as ::mpc_runtime::Scalar>::constant(25.599999999999994);
-            let c1049: T = c1007 + c1048;
-            let c1058: T = c1014 - c1016;
-            let c1059: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c1058;
-            let c1060: T = c1036 + c1059;
-            let c1062: T = c1040 + c1059;
-            let c1064: T = c1044 + c1059;
-            let c1067: T = c1058
-                * <T as ::mpc_runtime::Scalar>::constant(3.2000000000000006);
-            let c1068: T = c1049 + c1067;
-            let c1074: T = self.obs[19usize][0usize];
-            let c1075: T = self.obs[19usize][1usize];
-            let c1076: T = reference.track[19usize][0usize];
-            let c1077: T = reference.track[19usize][1usize];
-            let c1095: T = c1074 - c1076;
-            let c1097: T = c1095
-                * <T as ::mpc_runtime::Scalar>::constant(3.900000000000002);
-            let c1098: T = c1060 + c1097;
-            let c1101: T = <T as ::mpc_runtime::Scalar>::constant(3.700000000000002)
-                * c1095;
-            let c1102: T = c1062 + c1101;
-            let c1105: T = <T as ::mpc_runtime::Scalar>::constant(3.5000000000000018)
-                * c1095;
-            let c1106: T = c1064 + c1105;
-            let c1110: T = c1095 * <T as ::mpc_runtime::Scalar>::constant(28.9);
-            let c1111: T = c1068 + c1110;
-            let c1120: T = c1075 - c1077;
-            let c1121: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c1120;
-            let c1122: T = c1098 + c1121;
-            let c1124: T = c1102 + c1121;
-            let c1126: T = c1106 + c1121;
-            let c1129: T = c1120
-                * <T as ::mpc_runtime::Scalar>::constant(3.400000000000001);
-            let c1130: T = c1111 + c1129;
-            let c1139: T = c1095
-                * <T as ::mpc_runtime::Scalar>::constant(19.50000000000001);
-            let c1140: T = c1122 + c1139;
-            let c1144: T = c1095
-                * <T as ::mpc_runtime::Scalar>::constant(18.50000000000001);
-            let c1145: T = c1124 + c1144;
-            let c1151: T = c1095
-                * <T as ::mpc_runtime::Scalar>::constant(17.50000000000001);
-            let c1152: T = c1126 + c1151;
-            let c1160: T = c1095
-                * <T as ::mpc_runtime::Scalar>::constant(144.49999999999997);
-            let c1161: T = c1130 + c1160;
-            qp.g[0usize] = c1140;
-            qp.g[1usize] = c1145;
-            qp.g[2usize] = c1152;
-            qp.g[3usize] = c1161;
+            let c9: T = uref[0] * T::constant(-0.2);
+            let c55: T = self.obs[1][0] - reference.track[1][0];
+            let c65: T = T::constant(0.2) * (self.obs[1][1] - reference.track[1][1]);
+            let c85: T = self.obs[2][0] - reference.track[2][0];
+            let c99: T = T::constant(0.2) * (self.obs[2][1] - reference.track[2][1]);
+            let c124: T = self.obs[3][0] - reference.track[3][0];
+            let c142: T = T::constant(0.2) * (self.obs[3][1] - reference.track[3][1]);
+            let c168: T = self.obs[4][0] - reference.track[4][0];
+            let c191: T = self.obs[4][1] - reference.track[4][1];
+            let c192: T = T::constant(0.2) * c191;
+            let c227: T = self.obs[5][0] - reference.track[5][0];
+            let c252: T = self.obs[5][1] - reference.track[5][1];
+            let c253: T = T::constant(0.2) * c252;
+            let c289: T = self.obs[6][0] - reference.track[6][0];
+            let c313: T = self.obs[6][1] - reference.track[6][1];
+            let c314: T = T::constant(0.2) * c313;
+            let c349: T = self.obs[7][0] - reference.track[7][0];
+            let c373: T = self.obs[7][1] - reference.track[7][1];
+            let c374: T = T::constant(0.2) * c373;
+            let c407: T = self.obs[8][0] - reference.track[8][0];
+            let c432: T = self.obs[8][1] - reference.track[8][1];
+            let c433: T = T::constant(0.2) * c432;
+            let c470: T = self.obs[9][0] - reference.track[9][0];
+            let c495: T = self.obs[9][1] - reference.track[9][1];
+            let c496: T = T::constant(0.2) * c495;
+            let c531: T = self.obs[10][0] - reference.track[10][0];
+            let c556: T = self.obs[10][1] - reference.track[10][1];
+            let c557: T = T::constant(0.2) * c556;
+            let c594: T = self.obs[11][0] - reference.track[11][0];
+            let c619: T = self.obs[11][1] - reference.track[11][1];
+            let c620: T = T::constant(0.2) * c619;
+            let c657: T = self.obs[12][0] - reference.track[12][0];
+            let c682: T = self.obs[12][1] - reference.track[12][1];
+            let c683: T = T::constant(0.2) * c682;
+            let c720: T = self.obs[13][0] - reference.track[13][0];
+            let c745: T = self.obs[13][1] - reference.track[13][1];
+            let c746: T = T::constant(0.2) * c745;
+            let c783: T = self.obs[14][0] - reference.track[14][0];
+            let c808: T = self.obs[14][1] - reference.track[14][1];
+            let c809: T = T::constant(0.2) * c808;
+            let c845: T = self.obs[15][0] - reference.track[15][0];
+            let c870: T = self.obs[15][1] - reference.track[15][1];
+            let c871: T = T::constant(0.2) * c870;
+            let c909: T = self.obs[16][0] - reference.track[16][0];
+            let c934: T = self.obs[16][1] - reference.track[16][1];
+            let c935: T = T::constant(0.2) * c934;
+            let c972: T = self.obs[17][0] - reference.track[17][0];
+            let c997: T = self.obs[17][1] - reference.track[17][1];
+            let c998: T = T::constant(0.2) * c997;
+            let c1033: T = self.obs[18][0] - reference.track[18][0];
+            let c1058: T = self.obs[18][1] - reference.track[18][1];
+            let c1059: T = T::constant(0.2) * c1058;
+            let c1095: T = self.obs[19][0] - reference.track[19][0];
+            let c1120: T = self.obs[19][1] - reference.track[19][1];
+            let c1121: T = T::constant(0.2) * c1120;
+            let c1140: T = c9 + moves[0][0] * T::constant(0.2)
+                + (self.obs[0][0] - reference.track[0][0])
+                    * T::constant(0.10000000000000002)
+                + T::constant(0.2) * (self.obs[0][1] - reference.track[0][1])
+                + c55 * T::constant(0.30000000000000004) + c65
+                + c85 * T::constant(0.5000000000000001) + c99
+                + c124 * T::constant(0.7000000000000001) + c142
+                + c168 * T::constant(0.9000000000000001) + c192 + c227 * T::constant(1.1)
+                + c253 + c289 * T::constant(1.3) + c314
+                + c349 * T::constant(1.5000000000000002) + c374
+                + c407 * T::constant(1.7000000000000004) + c433
+                + c470 * T::constant(1.9000000000000006) + c496
+                + c531 * T::constant(2.1000000000000005) + c557
+                + c594 * T::constant(2.3000000000000007) + c620
+                + c657 * T::constant(2.500000000000001) + c683
+                + c720 * T::constant(2.700000000000001) + c746
+                + c783 * T::constant(2.9000000000000012) + c809
+                + c845 * T::constant(3.1000000000000014) + c871
+                + c909 * T::constant(3.3000000000000016) + c935
+                + c972 * T::constant(3.5000000000000018) + c998
+                + c1033 * T::constant(3.700000000000002) + c1059
+                + c1095 * T::constant(3.900000000000002) + c1121
+                + c1095 * T::constant(19.50000000000001);
+            let c1145: T = c9 + moves[1][0] * T::constant(0.2)
+                + T::constant(0.10000000000000002) * c55 + c65
+                + T::constant(0.30000000000000004) * c85 + c99
+                + T::constant(0.5000000000000001) * c124 + c142
+                + T::constant(0.7000000000000001) * c168 + c192
+                + T::constant(0.9000000000000001) * c227 + c253 + T::constant(1.1) * c289
+                + c314 + T::constant(1.3) * c349 + c374
+                + T::constant(1.5000000000000002) * c407 + c433
+                + T::constant(1.7000000000000004) * c470 + c496
+                + T::constant(1.9000000000000006) * c531 + c557
+                + T::constant(2.1000000000000005) * c594 + c620
+                + T::constant(2.3000000000000007) * c657 + c683
+                + T::constant(2.500000000000001) * c720 + c746
+                + T::constant(2.700000000000001) * c783 + c809
+                + T::constant(2.9000000000000012) * c845 + c871
+                + T::constant(3.1000000000000014) * c909 + c935
+                + T::constant(3.3000000000000016) * c972 + c998
+                + T::constant(3.5000000000000018) * c1033 + c1059
+                + T::constant(3.700000000000002) * c1095 + c1121
+                + c1095 * T::constant(18.50000000000001);
+            let c1152: T = c9 + moves[2][0] * T::constant(0.2)
+                + T::constant(0.10000000000000002) * c85 + c99
+                + T::constant(0.30000000000000004) * c124 + c142
+                + T::constant(0.5000000000000001) * c168 + c192
+                + T::constant(0.7000000000000001) * c227 + c253
+                + T::constant(0.9000000000000001) * c289 + c314 + T::constant(1.1) * c349
+                + c374 + T::constant(1.3) * c407 + c433
+                + T::constant(1.5000000000000002) * c470 + c496
+                + T::constant(1.7000000000000004) * c531 + c557
+                + T::constant(1.9000000000000006) * c594 + c620
+                + T::constant(2.1000000000000005) * c657 + c683
+                + T::constant(2.3000000000000007) * c720 + c746
+                + T::constant(2.500000000000001) * c783 + c809
+                + T::constant(2.700000000000001) * c845 + c871
+                + T::constant(2.9000000000000012) * c909 + c935
+                + T::constant(3.1000000000000014) * c972 + c998
+                + T::constant(3.3000000000000016) * c1033 + c1059
+                + T::constant(3.5000000000000018) * c1095 + c1121
+                + c1095 * T::constant(17.50000000000001);
+            let c1161: T = c9 + moves[3][0] * T::constant(0.2)
+                + T::constant(0.10000000000000002) * c124 + c142
+                + c168 * T::constant(0.4000000000000001) + c191 * T::constant(0.4)
+                + c227 * T::constant(0.9000000000000002)
+                + c252 * T::constant(0.6000000000000001)
+                + c289 * T::constant(1.6000000000000003) + c313 * T::constant(0.8)
+                + c349 * T::constant(2.5000000000000004) + c373
+                + c407 * T::constant(3.600000000000001) + c432 * T::constant(1.2)
+                + c470 * T::constant(4.900000000000001) + c495 * T::constant(1.4)
+                + c531 * T::constant(6.400000000000001)
+                + c556 * T::constant(1.5999999999999999)
+                + c594 * T::constant(8.100000000000001)
+                + c619 * T::constant(1.7999999999999998)
+                + c657 * T::constant(10.000000000000002)
+                + c682 * T::constant(1.9999999999999998)
+                + c720 * T::constant(12.100000000000001)
+                + c745 * T::constant(2.1999999999999997)
+                + c783 * T::constant(14.400000000000002) + c808 * T::constant(2.4)
+                + c845 * T::constant(16.900000000000002) + c870 * T::constant(2.6)
+                + c909 * T::constant(19.6) + c934 * T::constant(2.8000000000000003)
+                + c972 * T::constant(22.5) + c997 * T::constant(3.0000000000000004)
+                + c1033 * T::constant(25.599999999999994)
+                + c1058 * T::constant(3.2000000000000006) + c1095 * T::constant(28.9)
+                + c1120 * T::constant(3.400000000000001)
+                + c1095 * T::constant(144.49999999999997);
+            qp.g[0] = c1140;
+            qp.g[1] = c1145;
+            qp.g[2] = c1152;
+            qp.g[3] = c1161;
         }
     }
     #[inline(always)]
@@ -935,8 +580,8 @@ for DoubleIntegratorKernels<T> {
     ) {
         let p = params.scalars();
         let uprev = reference.previous_input.to_array();
-        let lo: [T; 1usize] = [<T as ::mpc_runtime::Scalar>::constant(-1.0)];
-        let hi: [T; 1usize] = [<T as ::mpc_runtime::Scalar>::constant(1.0)];
+        let lo: [T; 1usize] = [T::constant(-1.0)];
+        let hi: [T; 1usize] = [T::constant(1.0)];
         for j in 0..4usize {
             for i in 0..1usize {
                 qp.lb[j * 1usize + i] = lo[i];
@@ -977,12 +622,12 @@ for DoubleIntegratorKernels<T> {
             self.jac[k] = jac;
             let (obs, obs_jac) = DoubleIntegrator::observe(&next, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(1.0) * e * e;
+            cost += T::constant(1.0) * e * e;
             if k == 19usize {
                 let e = obs[0usize] - reference.track[k][0usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(50.0) * e * e;
+                cost += T::constant(50.0) * e * e;
             }
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
@@ -998,26 +643,15 @@ for DoubleIntegratorKernels<T> {
         for k in (0..20usize).rev() {
             let obs = &self.obs[k];
             let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
-            dy[0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(20.0)
-                    * (obs[0usize] - reference.track[k][0usize]);
-            dy[1usize]
-                += <T as ::mpc_runtime::Scalar>::constant(2.0)
-                    * (obs[1usize] - reference.track[k][1usize]);
+            dy[0usize] += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
+            dy[1usize] += T::constant(2.0) * (obs[1usize] - reference.track[k][1usize]);
             if k == 19usize {
                 dy[0usize]
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0)
-                        * (obs[0usize] - reference.track[k][0usize]);
+                    += T::constant(100.0) * (obs[0usize] - reference.track[k][0usize]);
             }
             let c: [[T; 2usize]; 2usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                ],
+                [T::constant(1.0), T::constant(0.0)],
+                [T::constant(0.0), T::constant(1.0)],
             ];
             for o in 0..2usize {
                 for i in 0..2usize {
@@ -1025,8 +659,8 @@ for DoubleIntegratorKernels<T> {
                 }
             }
             let b: [[T; 1usize]; 2usize] = [
-                [<T as ::mpc_runtime::Scalar>::constant(0.005000000000000001)],
-                [<T as ::mpc_runtime::Scalar>::constant(0.1)],
+                [T::constant(0.005000000000000001)],
+                [T::constant(0.1)],
             ];
             let m = k.min(3usize);
             for i in 0..1usize {
@@ -1035,14 +669,8 @@ for DoubleIntegratorKernels<T> {
                 }
             }
             let a: [[T; 2usize]; 2usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.1),
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                ],
+                [T::constant(1.0), T::constant(0.1)],
+                [T::constant(0.0), T::constant(1.0)],
             ];
             lambda = ::core::array::from_fn(|i| {
                 let mut s = <T as ::mpc_runtime::Real>::ZERO;
@@ -1055,23 +683,18 @@ for DoubleIntegratorKernels<T> {
         for j in 0..4usize {
             let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
             grad[j * 1usize + 0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.2)
-                    * (moves[j][0usize] - uref[0usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0)
-                        * (moves[j][0usize] - previous);
+                += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                    + T::constant(0.0) * (moves[j][0usize] - previous);
             if j > 0 {
                 grad[(j - 1) * 1usize + 0usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.0)
-                        * (moves[j][0usize] - previous);
+                    -= T::constant(0.0) * (moves[j][0usize] - previous);
             }
         }
         for j in 0..4usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
         }
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -1099,21 +722,19 @@ for DoubleIntegratorKernels<T> {
             states[k] = x;
             let obs = DoubleIntegrator::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(1.0) * e * e;
+            cost += T::constant(1.0) * e * e;
             if k == 19usize {
                 let e = obs[0usize] - reference.track[k][0usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(50.0) * e * e;
+                cost += T::constant(50.0) * e * e;
             }
         }
         for j in 0..4usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
         }
         (cost, states)
     }

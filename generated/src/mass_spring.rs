@@ -176,13 +176,8 @@ impl MassSpring {
         u: &[S; 1usize],
         p: &[S; 2usize],
     ) -> [S; 2usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = u[0usize];
-        let t6: S = t0 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t7: S = t2 - t6;
-        let t9: S = t1 * <S as ::mpc_runtime::Scalar>::constant(0.4);
-        let t10: S = t7 - t9;
+        let t1: S = x[1];
+        let t10: S = u[0] - x[0] * S::constant(2.0) - t1 * S::constant(0.4);
         [t1, t10]
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
@@ -193,25 +188,16 @@ impl MassSpring {
         u: &[S; 1usize],
         p: &[S; 2usize],
     ) -> [S; 2usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = u[0usize];
-        let t6: S = t0 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t7: S = t2 - t6;
-        let t9: S = t1 * <S as ::mpc_runtime::Scalar>::constant(0.4);
-        let t10: S = t7 - t9;
-        let t13: S = t1 * <S as ::mpc_runtime::Scalar>::constant(0.025);
-        let t14: S = t0 + t13;
-        let t15: S = t10 * <S as ::mpc_runtime::Scalar>::constant(0.025);
-        let t16: S = t1 + t15;
-        let t17: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t14;
-        let t18: S = t2 - t17;
-        let t19: S = <S as ::mpc_runtime::Scalar>::constant(0.4) * t16;
-        let t20: S = t18 - t19;
-        let t21: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t16;
-        let t22: S = t14 + t21;
-        let t23: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t20;
-        let t24: S = t16 + t23;
+        let t0: S = x[0];
+        let t1: S = x[1];
+        let t2: S = u[0];
+        let t14: S = t0 + t1 * S::constant(0.025);
+        let t16: S = t1
+            + (t2 - t0 * S::constant(2.0) - t1 * S::constant(0.4)) * S::constant(0.025);
+        let t22: S = t14 + S::constant(0.025) * t16;
+        let t24: S = t16
+            + S::constant(0.025)
+                * (t2 - S::constant(2.0) * t14 - S::constant(0.4) * t16);
         [t22, t24]
     }
     /// The declared outputs.
@@ -221,8 +207,7 @@ impl MassSpring {
         x: &[S; 2usize],
         p: &[S; 2usize],
     ) -> [S; 1usize] {
-        let t0: S = x[0usize];
-        let t6: S = t0 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t6: S = x[0] * S::constant(2.0);
         [t6]
     }
     ///The step and its Jacobian's 0 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
@@ -233,25 +218,16 @@ impl MassSpring {
         u: &[S; 1usize],
         p: &[S; 2usize],
     ) -> ([S; 2usize], [S; 0usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = u[0usize];
-        let t6: S = t0 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t7: S = t2 - t6;
-        let t9: S = t1 * <S as ::mpc_runtime::Scalar>::constant(0.4);
-        let t10: S = t7 - t9;
-        let t13: S = t1 * <S as ::mpc_runtime::Scalar>::constant(0.025);
-        let t14: S = t0 + t13;
-        let t15: S = t10 * <S as ::mpc_runtime::Scalar>::constant(0.025);
-        let t16: S = t1 + t15;
-        let t17: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t14;
-        let t18: S = t2 - t17;
-        let t19: S = <S as ::mpc_runtime::Scalar>::constant(0.4) * t16;
-        let t20: S = t18 - t19;
-        let t21: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t16;
-        let t22: S = t14 + t21;
-        let t23: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t20;
-        let t24: S = t16 + t23;
+        let t0: S = x[0];
+        let t1: S = x[1];
+        let t2: S = u[0];
+        let t14: S = t0 + t1 * S::constant(0.025);
+        let t16: S = t1
+            + (t2 - t0 * S::constant(2.0) - t1 * S::constant(0.4)) * S::constant(0.025);
+        let t22: S = t14 + S::constant(0.025) * t16;
+        let t24: S = t16
+            + S::constant(0.025)
+                * (t2 - S::constant(2.0) * t14 - S::constant(0.4) * t16);
         ([t22, t24], [])
     }
     ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
@@ -261,9 +237,9 @@ impl MassSpring {
         x: &[S; 2usize],
         p: &[S; 2usize],
     ) -> ([S; 3usize], [S; 0usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t6: S = t0 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t0: S = x[0];
+        let t1: S = x[1];
+        let t6: S = t0 * S::constant(2.0);
         ([t0, t1, t6], [])
     }
     /// The observed quantities alone (what the objective needs).
@@ -273,9 +249,9 @@ impl MassSpring {
         x: &[S; 2usize],
         p: &[S; 2usize],
     ) -> [S; 3usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t6: S = t0 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t0: S = x[0];
+        let t1: S = x[1];
+        let t6: S = t0 * S::constant(2.0);
         [t0, t1, t6]
     }
 }
@@ -386,426 +362,170 @@ for MassSpringKernels<T> {
     const GRADIENT_OPERATIONS: usize = MassSpring::GRADIENT_OPERATIONS;
     const OBJECTIVE_OPERATIONS: usize = MassSpring::OBJECTIVE_OPERATIONS;
     fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 48usize, 45usize>) {
-        qp.h[0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.2299894135427755,
-        );
-        qp.h[1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.062429584842613246,
-        );
-        qp.h[0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.062429584842613246,
-        );
-        qp.h[1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.21589561686645614,
-        );
-        qp.h[2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3984884625558537,
-        );
-        qp.h[0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3984884625558537,
-        );
-        qp.h[2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3532571117088281,
-        );
-        qp.h[1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3532571117088281,
-        );
-        qp.h[2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(2.156340594777892);
-        qp.a[0usize + 0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.04975);
-        qp.a[0usize + 0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.a[0usize + 0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.a[15usize + 0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.04975);
-        qp.a[15usize + 0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.a[15usize + 0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.a[30usize + 0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0012500000000000002,
-        );
-        qp.a[30usize + 0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.a[30usize + 0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.a[0usize + 1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0486356,
-        );
-        qp.a[0usize + 1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.04975);
-        qp.a[0usize + 1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.a[15usize + 1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0486356,
-        );
-        qp.a[15usize + 1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.04975);
-        qp.a[15usize + 1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.a[30usize + 1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.006198562500000001,
-        );
-        qp.a[30usize + 1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0012500000000000002,
-        );
-        qp.a[30usize + 1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.a[0usize + 2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.047298578575625,
-        );
-        qp.a[0usize + 2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0486356,
-        );
-        qp.a[0usize + 2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.04975);
-        qp.a[15usize + 2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.047298578575625,
-        );
-        qp.a[15usize + 2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0486356,
-        );
-        qp.a[15usize + 2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.04975);
-        qp.a[30usize + 2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.011030056496875003,
-        );
-        qp.a[30usize + 2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.006198562500000001,
-        );
-        qp.a[30usize + 2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0012500000000000002,
-        );
-        qp.a[0usize + 3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.045749468328031,
-        );
-        qp.a[0usize + 3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.047298578575625,
-        );
-        qp.a[0usize + 3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0983856,
-        );
-        qp.a[15usize + 3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.045749468328031,
-        );
-        qp.a[15usize + 3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.047298578575625,
-        );
-        qp.a[15usize + 3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0983856,
-        );
-        qp.a[30usize + 3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.015722477494528597,
-        );
-        qp.a[30usize + 3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.011030056496875003,
-        );
-        qp.a[30usize + 3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.007448562500000001,
-        );
-        qp.a[0usize + 4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04399967381754035,
-        );
-        qp.a[0usize + 4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.045749468328031,
-        );
-        qp.a[0usize + 4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.145684178575625,
-        );
-        qp.a[15usize + 4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04399967381754035,
-        );
-        qp.a[15usize + 4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.045749468328031,
-        );
-        qp.a[15usize + 4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.145684178575625,
-        );
-        qp.a[30usize + 4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.02025489649629952,
-        );
-        qp.a[30usize + 4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.015722477494528597,
-        );
-        qp.a[30usize + 4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.018478618996875005,
-        );
-        qp.a[0usize + 5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.042061399615608466,
-        );
-        qp.a[0usize + 5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04399967381754035,
-        );
-        qp.a[0usize + 5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.191433646903656,
-        );
-        qp.a[15usize + 5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.042061399615608466,
-        );
-        qp.a[15usize + 5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04399967381754035,
-        );
-        qp.a[15usize + 5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.191433646903656,
-        );
-        qp.a[30usize + 5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.024607545420524412,
-        );
-        qp.a[30usize + 5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.02025489649629952,
-        );
-        qp.a[30usize + 5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0342010964914036,
-        );
-        qp.a[0usize + 6usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.039947575629067256,
-        );
-        qp.a[0usize + 6usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.042061399615608466,
-        );
-        qp.a[0usize + 6usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.23543332072119638,
-        );
-        qp.a[15usize + 6usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.039947575629067256,
-        );
-        qp.a[15usize + 6usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.042061399615608466,
-        );
-        qp.a[15usize + 6usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.23543332072119638,
-        );
-        qp.a[30usize + 6usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0287618952505018,
-        );
-        qp.a[30usize + 6usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.024607545420524412,
-        );
-        qp.a[30usize + 6usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.05445599298770312,
-        );
-        qp.a[0usize + 7usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03767178011580002,
-        );
-        qp.a[0usize + 7usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.039947575629067256,
-        );
-        qp.a[0usize + 7usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.27749472033680483,
-        );
-        qp.a[15usize + 7usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03767178011580002,
-        );
-        qp.a[15usize + 7usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.039947575629067256,
-        );
-        qp.a[15usize + 7usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.27749472033680483,
-        );
-        qp.a[30usize + 7usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.032700726656530864,
-        );
-        qp.a[30usize + 7usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0287618952505018,
-        );
-        qp.a[30usize + 7usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.07906353840822754,
-        );
-        qp.a[0usize + 8usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03524816081518844,
-        );
-        qp.a[0usize + 8usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03767178011580002,
-        );
-        qp.a[0usize + 8usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.31744229596587215,
-        );
-        qp.a[15usize + 8usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03524816081518844,
-        );
-        qp.a[15usize + 8usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03767178011580002,
-        );
-        qp.a[15usize + 8usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.31744229596587215,
-        );
-        qp.a[30usize + 8usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0364081928697323,
-        );
-        qp.a[30usize + 8usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.032700726656530864,
-        );
-        qp.a[30usize + 8usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.10782543365872933,
-        );
-        qp.a[0usize + 9usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.032691354618678024,
-        );
-        qp.a[0usize + 9usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03524816081518844,
-        );
-        qp.a[0usize + 9usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.35511407608167217,
-        );
-        qp.a[15usize + 9usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.032691354618678024,
-        );
-        qp.a[15usize + 9usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03524816081518844,
-        );
-        qp.a[15usize + 9usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.35511407608167217,
-        );
-        qp.a[30usize + 9usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.039869874629756386,
-        );
-        qp.a[30usize + 9usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0364081928697323,
-        );
-        qp.a[30usize + 9usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.1405261603152602,
-        );
-        qp.a[0usize + 10usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0300164062056626,
-        );
-        qp.a[0usize + 10usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.032691354618678024,
-        );
-        qp.a[0usize + 10usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3903622368968606,
-        );
-        qp.a[15usize + 10usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0300164062056626,
-        );
-        qp.a[15usize + 10usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.032691354618678024,
-        );
-        qp.a[15usize + 10usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3903622368968606,
-        );
-        qp.a[30usize + 10usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04307282707102766,
-        );
-        qp.a[30usize + 10usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.039869874629756386,
-        );
-        qp.a[30usize + 10usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.1769343531849925,
-        );
-        qp.a[0usize + 11usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.02723868606762921,
-        );
-        qp.a[0usize + 11usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0300164062056626,
-        );
-        qp.a[0usize + 11usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.4230535915155387,
-        );
-        qp.a[15usize + 11usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.02723868606762921,
-        );
-        qp.a[15usize + 11usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0300164062056626,
-        );
-        qp.a[15usize + 11usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.4230535915155387,
-        );
-        qp.a[30usize + 11usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0460056184546523,
-        );
-        qp.a[30usize + 11usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04307282707102766,
-        );
-        qp.a[30usize + 11usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.2168042278147489,
-        );
-        qp.a[0usize + 12usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0243738083391799,
-        );
-        qp.a[0usize + 12usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.02723868606762921,
-        );
-        qp.a[0usize + 12usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.4530699977212013,
-        );
-        qp.a[15usize + 12usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0243738083391799,
-        );
-        qp.a[15usize + 12usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.02723868606762921,
-        );
-        qp.a[15usize + 12usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.4530699977212013,
-        );
-        qp.a[30usize + 12usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04865836069531309,
-        );
-        qp.a[30usize + 12usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0460056184546523,
-        );
-        qp.a[30usize + 12usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.25987705488577656,
-        );
-        qp.a[0usize + 13usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.02143754884821442,
-        );
-        qp.a[0usize + 13usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0243738083391799,
-        );
-        qp.a[0usize + 13usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.48030868378883057,
-        );
-        qp.a[15usize + 13usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.02143754884821442,
-        );
-        qp.a[15usize + 13usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0243738083391799,
-        );
-        qp.a[15usize + 13usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.48030868378883057,
-        );
-        qp.a[30usize + 13usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.05102273167419235,
-        );
-        qp.a[30usize + 13usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04865836069531309,
-        );
-        qp.a[30usize + 13usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.30588267334042885,
-        );
-        qp.a[0usize + 14usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.018445763789283615,
-        );
-        qp.a[0usize + 14usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.02143754884821442,
-        );
-        qp.a[0usize + 14usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.5046824921280104,
-        );
-        qp.a[15usize + 14usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.018445763789283615,
-        );
-        qp.a[15usize + 14usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.02143754884821442,
-        );
-        qp.a[15usize + 14usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.5046824921280104,
-        );
-        qp.a[30usize + 14usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.05309198936999694,
-        );
-        qp.a[30usize + 14usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.05102273167419235,
-        );
-        qp.a[30usize + 14usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.35454103403574194,
-        );
+        qp.h[0][0] = T::constant(0.2299894135427755);
+        qp.h[1][0] = T::constant(0.062429584842613246);
+        qp.h[0][1] = T::constant(0.062429584842613246);
+        qp.h[1][1] = T::constant(0.21589561686645614);
+        qp.h[2][0] = T::constant(0.3984884625558537);
+        qp.h[0][2] = T::constant(0.3984884625558537);
+        qp.h[2][1] = T::constant(0.3532571117088281);
+        qp.h[1][2] = T::constant(0.3532571117088281);
+        qp.h[2][2] = T::constant(2.156340594777892);
+        qp.a[0 + 0][0] = T::constant(0.04975);
+        qp.a[0 + 0][1] = T::constant(0.0);
+        qp.a[0 + 0][2] = T::constant(0.0);
+        qp.a[15 + 0][0] = T::constant(0.04975);
+        qp.a[15 + 0][1] = T::constant(0.0);
+        qp.a[15 + 0][2] = T::constant(0.0);
+        qp.a[30 + 0][0] = T::constant(0.0012500000000000002);
+        qp.a[30 + 0][1] = T::constant(0.0);
+        qp.a[30 + 0][2] = T::constant(0.0);
+        qp.a[0 + 1][0] = T::constant(0.0486356);
+        qp.a[0 + 1][1] = T::constant(0.04975);
+        qp.a[0 + 1][2] = T::constant(0.0);
+        qp.a[15 + 1][0] = T::constant(0.0486356);
+        qp.a[15 + 1][1] = T::constant(0.04975);
+        qp.a[15 + 1][2] = T::constant(0.0);
+        qp.a[30 + 1][0] = T::constant(0.006198562500000001);
+        qp.a[30 + 1][1] = T::constant(0.0012500000000000002);
+        qp.a[30 + 1][2] = T::constant(0.0);
+        qp.a[0 + 2][0] = T::constant(0.047298578575625);
+        qp.a[0 + 2][1] = T::constant(0.0486356);
+        qp.a[0 + 2][2] = T::constant(0.04975);
+        qp.a[15 + 2][0] = T::constant(0.047298578575625);
+        qp.a[15 + 2][1] = T::constant(0.0486356);
+        qp.a[15 + 2][2] = T::constant(0.04975);
+        qp.a[30 + 2][0] = T::constant(0.011030056496875003);
+        qp.a[30 + 2][1] = T::constant(0.006198562500000001);
+        qp.a[30 + 2][2] = T::constant(0.0012500000000000002);
+        qp.a[0 + 3][0] = T::constant(0.045749468328031);
+        qp.a[0 + 3][1] = T::constant(0.047298578575625);
+        qp.a[0 + 3][2] = T::constant(0.0983856);
+        qp.a[15 + 3][0] = T::constant(0.045749468328031);
+        qp.a[15 + 3][1] = T::constant(0.047298578575625);
+        qp.a[15 + 3][2] = T::constant(0.0983856);
+        qp.a[30 + 3][0] = T::constant(0.015722477494528597);
+        qp.a[30 + 3][1] = T::constant(0.011030056496875003);
+        qp.a[30 + 3][2] = T::constant(0.007448562500000001);
+        qp.a[0 + 4][0] = T::constant(0.04399967381754035);
+        qp.a[0 + 4][1] = T::constant(0.045749468328031);
+        qp.a[0 + 4][2] = T::constant(0.145684178575625);
+        qp.a[15 + 4][0] = T::constant(0.04399967381754035);
+        qp.a[15 + 4][1] = T::constant(0.045749468328031);
+        qp.a[15 + 4][2] = T::constant(0.145684178575625);
+        qp.a[30 + 4][0] = T::constant(0.02025489649629952);
+        qp.a[30 + 4][1] = T::constant(0.015722477494528597);
+        qp.a[30 + 4][2] = T::constant(0.018478618996875005);
+        qp.a[0 + 5][0] = T::constant(0.042061399615608466);
+        qp.a[0 + 5][1] = T::constant(0.04399967381754035);
+        qp.a[0 + 5][2] = T::constant(0.191433646903656);
+        qp.a[15 + 5][0] = T::constant(0.042061399615608466);
+        qp.a[15 + 5][1] = T::constant(0.04399967381754035);
+        qp.a[15 + 5][2] = T::constant(0.191433646903656);
+        qp.a[30 + 5][0] = T::constant(0.024607545420524412);
+        qp.a[30 + 5][1] = T::constant(0.02025489649629952);
+        qp.a[30 + 5][2] = T::constant(0.0342010964914036);
+        qp.a[0 + 6][0] = T::constant(0.039947575629067256);
+        qp.a[0 + 6][1] = T::constant(0.042061399615608466);
+        qp.a[0 + 6][2] = T::constant(0.23543332072119638);
+        qp.a[15 + 6][0] = T::constant(0.039947575629067256);
+        qp.a[15 + 6][1] = T::constant(0.042061399615608466);
+        qp.a[15 + 6][2] = T::constant(0.23543332072119638);
+        qp.a[30 + 6][0] = T::constant(0.0287618952505018);
+        qp.a[30 + 6][1] = T::constant(0.024607545420524412);
+        qp.a[30 + 6][2] = T::constant(0.05445599298770312);
+        qp.a[0 + 7][0] = T::constant(0.03767178011580002);
+        qp.a[0 + 7][1] = T::constant(0.039947575629067256);
+        qp.a[0 + 7][2] = T::constant(0.27749472033680483);
+        qp.a[15 + 7][0] = T::constant(0.03767178011580002);
+        qp.a[15 + 7][1] = T::constant(0.039947575629067256);
+        qp.a[15 + 7][2] = T::constant(0.27749472033680483);
+        qp.a[30 + 7][0] = T::constant(0.032700726656530864);
+        qp.a[30 + 7][1] = T::constant(0.0287618952505018);
+        qp.a[30 + 7][2] = T::constant(0.07906353840822754);
+        qp.a[0 + 8][0] = T::constant(0.03524816081518844);
+        qp.a[0 + 8][1] = T::constant(0.03767178011580002);
+        qp.a[0 + 8][2] = T::constant(0.31744229596587215);
+        qp.a[15 + 8][0] = T::constant(0.03524816081518844);
+        qp.a[15 + 8][1] = T::constant(0.03767178011580002);
+        qp.a[15 + 8][2] = T::constant(0.31744229596587215);
+        qp.a[30 + 8][0] = T::constant(0.0364081928697323);
+        qp.a[30 + 8][1] = T::constant(0.032700726656530864);
+        qp.a[30 + 8][2] = T::constant(0.10782543365872933);
+        qp.a[0 + 9][0] = T::constant(0.032691354618678024);
+        qp.a[0 + 9][1] = T::constant(0.03524816081518844);
+        qp.a[0 + 9][2] = T::constant(0.35511407608167217);
+        qp.a[15 + 9][0] = T::constant(0.032691354618678024);
+        qp.a[15 + 9][1] = T::constant(0.03524816081518844);
+        qp.a[15 + 9][2] = T::constant(0.35511407608167217);
+        qp.a[30 + 9][0] = T::constant(0.039869874629756386);
+        qp.a[30 + 9][1] = T::constant(0.0364081928697323);
+        qp.a[30 + 9][2] = T::constant(0.1405261603152602);
+        qp.a[0 + 10][0] = T::constant(0.0300164062056626);
+        qp.a[0 + 10][1] = T::constant(0.032691354618678024);
+        qp.a[0 + 10][2] = T::constant(0.3903622368968606);
+        qp.a[15 + 10][0] = T::constant(0.0300164062056626);
+        qp.a[15 + 10][1] = T::constant(0.032691354618678024);
+        qp.a[15 + 10][2] = T::constant(0.3903622368968606);
+        qp.a[30 + 10][0] = T::constant(0.04307282707102766);
+        qp.a[30 + 10][1] = T::constant(0.039869874629756386);
+        qp.a[30 + 10][2] = T::constant(0.1769343531849925);
+        qp.a[0 + 11][0] = T::constant(0.02723868606762921);
+        qp.a[0 + 11][1] = T::constant(0.0300164062056626);
+        qp.a[0 + 11][2] = T::constant(0.4230535915155387);
+        qp.a[15 + 11][0] = T::constant(0.02723868606762921);
+        qp.a[15 + 11][1] = T::constant(0.0300164062056626);
+        qp.a[15 + 11][2] = T::constant(0.4230535915155387);
+        qp.a[30 + 11][0] = T::constant(0.0460056184546523);
+        qp.a[30 + 11][1] = T::constant(0.04307282707102766);
+        qp.a[30 + 11][2] = T::constant(0.2168042278147489);
+        qp.a[0 + 12][0] = T::constant(0.0243738083391799);
+        qp.a[0 + 12][1] = T::constant(0.02723868606762921);
+        qp.a[0 + 12][2] = T::constant(0.4530699977212013);
+        qp.a[15 + 12][0] = T::constant(0.0243738083391799);
+        qp.a[15 + 12][1] = T::constant(0.02723868606762921);
+        qp.a[15 + 12][2] = T::constant(0.4530699977212013);
+        qp.a[30 + 12][0] = T::constant(0.04865836069531309);
+        qp.a[30 + 12][1] = T::constant(0.0460056184546523);
+        qp.a[30 + 12][2] = T::constant(0.25987705488577656);
+        qp.a[0 + 13][0] = T::constant(0.02143754884821442);
+        qp.a[0 + 13][1] = T::constant(0.0243738083391799);
+        qp.a[0 + 13][2] = T::constant(0.48030868378883057);
+        qp.a[15 + 13][0] = T::constant(0.02143754884821442);
+        qp.a[15 + 13][1] = T::constant(0.0243738083391799);
+        qp.a[15 + 13][2] = T::constant(0.48030868378883057);
+        qp.a[30 + 13][0] = T::constant(0.05102273167419235);
+        qp.a[30 + 13][1] = T::constant(0.04865836069531309);
+        qp.a[30 + 13][2] = T::constant(0.30588267334042885);
+        qp.a[0 + 14][0] = T::constant(0.018445763789283615);
+        qp.a[0 + 14][1] = T::constant(0.02143754884821442);
+        qp.a[0 + 14][2] = T::constant(0.5046824921280104);
+        qp.a[15 + 14][0] = T::constant(0.018445763789283615);
+        qp.a[15 + 14][1] = T::constant(0.02143754884821442);
+        qp.a[15 + 14][2] = T::constant(0.5046824921280104);
+        qp.a[30 + 14][0] = T::constant(0.05309198936999694);
+        qp.a[30 + 14][1] = T::constant(0.05102273167419235);
+        qp.a[30 + 14][2] = T::constant(0.35454103403574194);
         for k in 0..15usize {
             let (v, r) = (3usize + 0usize + k, 0usize + k);
-            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(2.0);
-            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(100.0);
+            qp.h[v][v] = T::constant(2.0);
+            qp.g[v] = T::constant(100.0);
             qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
+            qp.a[r][v] = T::constant(1.0);
         }
         for k in 0..15usize {
             let (v, r) = (3usize + 15usize + k, 15usize + k);
-            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(2.0);
-            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(100.0);
+            qp.h[v][v] = T::constant(2.0);
+            qp.g[v] = T::constant(100.0);
             qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(-1.0);
+            qp.a[r][v] = T::constant(-1.0);
         }
         for k in 0..15usize {
             let (v, r) = (3usize + 30usize + k, 30usize + k);
-            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
-            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(50.0);
+            qp.h[v][v] = T::constant(1.0);
+            qp.g[v] = T::constant(50.0);
             qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(-1.0);
+            qp.a[r][v] = T::constant(-1.0);
         }
     }
     fn check(
@@ -855,24 +575,18 @@ for MassSpringKernels<T> {
             finite_model = finite_model & finite(&next) & finite(&obs)
                 & finite(&obs_jac);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let v = -p[1usize] - obs[1usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
             }
             let v = obs[1usize] - p[1usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
             }
-            let v = obs[2usize] - <T as ::mpc_runtime::Scalar>::constant(1.5);
+            let v = obs[2usize] - T::constant(1.5);
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(50.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(0.5) * v * v;
+                cost += T::constant(50.0) * v + T::constant(0.5) * v * v;
             }
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
@@ -882,9 +596,7 @@ for MassSpringKernels<T> {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.05) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.01) * d * d;
+            cost += T::constant(0.05) * e * e + T::constant(0.01) * d * d;
         }
         if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -901,517 +613,202 @@ for MassSpringKernels<T> {
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         {
-            let c0: T = moves[0usize][0usize];
-            let c1: T = moves[1usize][0usize];
-            let c2: T = moves[2usize][0usize];
-            let c3: T = uref[0usize];
-            let c4: T = uprev[0usize];
-            let c8: T = c3 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c10: T = c4 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
-            let c11: T = c8 + c10;
-            let c13: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.14);
-            let c14: T = c11 + c13;
-            let c15: T = c1 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
-            let c16: T = c14 + c15;
-            let c17: T = c0 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
-            let c18: T = c8 + c17;
-            let c19: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.14);
-            let c20: T = c18 + c19;
-            let c21: T = c2 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
-            let c22: T = c20 + c21;
-            let c23: T = c8 + c15;
-            let c24: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.12000000000000001);
-            let c25: T = c23 + c24;
-            let c32: T = self.obs[0usize][0usize];
-            let c33: T = self.obs[0usize][1usize];
-            let c34: T = self.obs[0usize][2usize];
-            let c36: T = reference.track[0usize][0usize];
-            let c39: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.04975);
-            let c40: T = c33 - c39;
-            let c42: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.0012500000000000002);
-            let c43: T = c34 - c42;
-            let c44: T = c32 - c36;
-            let c47: T = c44
-                * <T as ::mpc_runtime::Scalar>::constant(0.012500000000000002);
-            let c48: T = c16 + c47;
-            let c51: T = self.obs[1usize][0usize];
-            let c52: T = self.obs[1usize][1usize];
-            let c53: T = self.obs[1usize][2usize];
-            let c54: T = reference.track[1usize][0usize];
-            let c65: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.0486356);
-            let c66: T = c52 - c65;
-            let c67: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.04975);
-            let c68: T = c66 - c67;
-            let c70: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.006198562500000001);
-            let c71: T = c53 - c70;
-            let c72: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.0012500000000000002);
-            let c73: T = c71 - c72;
-            let c74: T = c51 - c54;
-            let c76: T = c74
-                * <T as ::mpc_runtime::Scalar>::constant(0.06198562500000001);
-            let c77: T = c48 + c76;
-            let c80: T = <T as ::mpc_runtime::Scalar>::constant(0.012500000000000002)
-                * c74;
-            let c81: T = c22 + c80;
-            let c84: T = self.obs[2usize][0usize];
-            let c85: T = self.obs[2usize][1usize];
-            let c86: T = self.obs[2usize][2usize];
-            let c87: T = reference.track[2usize][0usize];
-            let c100: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.047298578575625);
-            let c101: T = c85 - c100;
-            let c102: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.0486356);
-            let c103: T = c101 - c102;
-            let c104: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.04975);
-            let c105: T = c103 - c104;
-            let c107: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.011030056496875003);
-            let c108: T = c86 - c107;
-            let c109: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.006198562500000001);
-            let c110: T = c108 - c109;
-            let c111: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.0012500000000000002);
-            let c112: T = c110 - c111;
-            let c113: T = c84 - c87;
-            let c115: T = c113
-                * <T as ::mpc_runtime::Scalar>::constant(0.11030056496875003);
-            let c116: T = c77 + c115;
-            let c119: T = <T as ::mpc_runtime::Scalar>::constant(0.06198562500000001)
-                * c113;
-            let c120: T = c81 + c119;
-            let c123: T = <T as ::mpc_runtime::Scalar>::constant(0.012500000000000002)
-                * c113;
-            let c124: T = c25 + c123;
-            let c127: T = self.obs[3usize][0usize];
-            let c128: T = self.obs[3usize][1usize];
-            let c129: T = self.obs[3usize][2usize];
-            let c130: T = reference.track[3usize][0usize];
-            let c145: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.045749468328031);
-            let c146: T = c128 - c145;
-            let c147: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.047298578575625);
-            let c148: T = c146 - c147;
-            let c149: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.0983856);
-            let c150: T = c148 - c149;
-            let c153: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.015722477494528597);
-            let c154: T = c129 - c153;
-            let c155: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.011030056496875003);
-            let c156: T = c154 - c155;
-            let c157: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.007448562500000001);
-            let c158: T = c156 - c157;
-            let c159: T = c127 - c130;
-            let c161: T = c159
-                * <T as ::mpc_runtime::Scalar>::constant(0.15722477494528597);
-            let c162: T = c116 + c161;
-            let c165: T = <T as ::mpc_runtime::Scalar>::constant(0.11030056496875003)
-                * c159;
-            let c166: T = c120 + c165;
-            let c170: T = c159
-                * <T as ::mpc_runtime::Scalar>::constant(0.07448562500000001);
-            let c171: T = c124 + c170;
-            let c178: T = self.obs[4usize][0usize];
-            let c179: T = self.obs[4usize][1usize];
-            let c180: T = self.obs[4usize][2usize];
-            let c181: T = reference.track[4usize][0usize];
-            let c202: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.04399967381754035);
-            let c203: T = c179 - c202;
-            let c204: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.045749468328031);
-            let c205: T = c203 - c204;
-            let c206: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.145684178575625);
-            let c207: T = c205 - c206;
-            let c210: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.02025489649629952);
-            let c211: T = c180 - c210;
-            let c212: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.015722477494528597);
-            let c213: T = c211 - c212;
-            let c214: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.018478618996875005);
-            let c215: T = c213 - c214;
-            let c216: T = c178 - c181;
-            let c218: T = c216
-                * <T as ::mpc_runtime::Scalar>::constant(0.2025489649629952);
-            let c219: T = c162 + c218;
-            let c222: T = <T as ::mpc_runtime::Scalar>::constant(0.15722477494528597)
-                * c216;
-            let c223: T = c166 + c222;
-            let c227: T = c216
-                * <T as ::mpc_runtime::Scalar>::constant(0.18478618996875004);
-            let c228: T = c171 + c227;
-            let c235: T = self.obs[5usize][0usize];
-            let c236: T = self.obs[5usize][1usize];
-            let c237: T = self.obs[5usize][2usize];
-            let c238: T = reference.track[5usize][0usize];
-            let c259: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.042061399615608466);
-            let c260: T = c236 - c259;
-            let c261: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.04399967381754035);
-            let c262: T = c260 - c261;
-            let c263: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.191433646903656);
-            let c264: T = c262 - c263;
-            let c267: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.024607545420524412);
-            let c268: T = c237 - c267;
-            let c269: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.02025489649629952);
-            let c270: T = c268 - c269;
-            let c271: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.0342010964914036);
-            let c272: T = c270 - c271;
-            let c273: T = c235 - c238;
-            let c275: T = c273
-                * <T as ::mpc_runtime::Scalar>::constant(0.24607545420524413);
-            let c276: T = c219 + c275;
-            let c279: T = <T as ::mpc_runtime::Scalar>::constant(0.2025489649629952)
-                * c273;
-            let c280: T = c223 + c279;
-            let c284: T = c273
-                * <T as ::mpc_runtime::Scalar>::constant(0.342010964914036);
-            let c285: T = c228 + c284;
-            let c292: T = self.obs[6usize][0usize];
-            let c293: T = self.obs[6usize][1usize];
-            let c294: T = self.obs[6usize][2usize];
-            let c295: T = reference.track[6usize][0usize];
-            let c316: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.039947575629067256);
-            let c317: T = c293 - c316;
-            let c318: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.042061399615608466);
-            let c319: T = c317 - c318;
-            let c320: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.23543332072119638);
-            let c321: T = c319 - c320;
-            let c324: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.0287618952505018);
-            let c325: T = c294 - c324;
-            let c326: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.024607545420524412);
-            let c327: T = c325 - c326;
-            let c328: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.05445599298770312);
-            let c329: T = c327 - c328;
-            let c330: T = c292 - c295;
-            let c332: T = c330
-                * <T as ::mpc_runtime::Scalar>::constant(0.287618952505018);
-            let c333: T = c276 + c332;
-            let c336: T = <T as ::mpc_runtime::Scalar>::constant(0.24607545420524413)
-                * c330;
-            let c337: T = c280 + c336;
-            let c341: T = c330
-                * <T as ::mpc_runtime::Scalar>::constant(0.5445599298770312);
-            let c342: T = c285 + c341;
-            let c349: T = self.obs[7usize][0usize];
-            let c350: T = self.obs[7usize][1usize];
-            let c351: T = self.obs[7usize][2usize];
-            let c352: T = reference.track[7usize][0usize];
-            let c373: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.03767178011580002);
-            let c374: T = c350 - c373;
-            let c375: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.039947575629067256);
-            let c376: T = c374 - c375;
-            let c377: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.27749472033680483);
-            let c378: T = c376 - c377;
-            let c381: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.032700726656530864);
-            let c382: T = c351 - c381;
-            let c383: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.0287618952505018);
-            let c384: T = c382 - c383;
-            let c385: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.07906353840822754);
-            let c386: T = c384 - c385;
-            let c387: T = c349 - c352;
-            let c389: T = c387
-                * <T as ::mpc_runtime::Scalar>::constant(0.32700726656530865);
-            let c390: T = c333 + c389;
-            let c393: T = <T as ::mpc_runtime::Scalar>::constant(0.287618952505018)
-                * c387;
-            let c394: T = c337 + c393;
-            let c398: T = c387
-                * <T as ::mpc_runtime::Scalar>::constant(0.7906353840822754);
-            let c399: T = c342 + c398;
-            let c406: T = self.obs[8usize][0usize];
-            let c407: T = self.obs[8usize][1usize];
-            let c408: T = self.obs[8usize][2usize];
-            let c409: T = reference.track[8usize][0usize];
-            let c430: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.03524816081518844);
-            let c431: T = c407 - c430;
-            let c432: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.03767178011580002);
-            let c433: T = c431 - c432;
-            let c434: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.31744229596587215);
-            let c435: T = c433 - c434;
-            let c438: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.0364081928697323);
-            let c439: T = c408 - c438;
-            let c440: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.032700726656530864);
-            let c441: T = c439 - c440;
-            let c442: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.10782543365872933);
-            let c443: T = c441 - c442;
-            let c444: T = c406 - c409;
-            let c446: T = c444
-                * <T as ::mpc_runtime::Scalar>::constant(0.364081928697323);
-            let c447: T = c390 + c446;
-            let c450: T = <T as ::mpc_runtime::Scalar>::constant(0.32700726656530865)
-                * c444;
-            let c451: T = c394 + c450;
-            let c455: T = c444
-                * <T as ::mpc_runtime::Scalar>::constant(1.0782543365872934);
-            let c456: T = c399 + c455;
-            let c463: T = self.obs[9usize][0usize];
-            let c464: T = self.obs[9usize][1usize];
-            let c465: T = self.obs[9usize][2usize];
-            let c466: T = reference.track[9usize][0usize];
-            let c487: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.032691354618678024);
-            let c488: T = c464 - c487;
-            let c489: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.03524816081518844);
-            let c490: T = c488 - c489;
-            let c491: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.35511407608167217);
-            let c492: T = c490 - c491;
-            let c495: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.039869874629756386);
-            let c496: T = c465 - c495;
-            let c497: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.0364081928697323);
-            let c498: T = c496 - c497;
-            let c499: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.1405261603152602);
-            let c500: T = c498 - c499;
-            let c501: T = c463 - c466;
-            let c503: T = c501
-                * <T as ::mpc_runtime::Scalar>::constant(0.39869874629756386);
-            let c504: T = c447 + c503;
-            let c507: T = <T as ::mpc_runtime::Scalar>::constant(0.364081928697323)
-                * c501;
-            let c508: T = c451 + c507;
-            let c512: T = c501
-                * <T as ::mpc_runtime::Scalar>::constant(1.405261603152602);
-            let c513: T = c456 + c512;
-            let c520: T = self.obs[10usize][0usize];
-            let c521: T = self.obs[10usize][1usize];
-            let c522: T = self.obs[10usize][2usize];
-            let c523: T = reference.track[10usize][0usize];
-            let c544: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.0300164062056626);
-            let c545: T = c521 - c544;
-            let c546: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.032691354618678024);
-            let c547: T = c545 - c546;
-            let c548: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.3903622368968606);
-            let c549: T = c547 - c548;
-            let c552: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.04307282707102766);
-            let c553: T = c522 - c552;
-            let c554: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.039869874629756386);
-            let c555: T = c553 - c554;
-            let c556: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.1769343531849925);
-            let c557: T = c555 - c556;
-            let c558: T = c520 - c523;
-            let c560: T = c558
-                * <T as ::mpc_runtime::Scalar>::constant(0.4307282707102766);
-            let c561: T = c504 + c560;
-            let c564: T = <T as ::mpc_runtime::Scalar>::constant(0.39869874629756386)
-                * c558;
-            let c565: T = c508 + c564;
-            let c569: T = c558
-                * <T as ::mpc_runtime::Scalar>::constant(1.769343531849925);
-            let c570: T = c513 + c569;
-            let c577: T = self.obs[11usize][0usize];
-            let c578: T = self.obs[11usize][1usize];
-            let c579: T = self.obs[11usize][2usize];
-            let c580: T = reference.track[11usize][0usize];
-            let c601: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.02723868606762921);
-            let c602: T = c578 - c601;
-            let c603: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.0300164062056626);
-            let c604: T = c602 - c603;
-            let c605: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.4230535915155387);
-            let c606: T = c604 - c605;
-            let c609: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.0460056184546523);
-            let c610: T = c579 - c609;
-            let c611: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.04307282707102766);
-            let c612: T = c610 - c611;
-            let c613: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.2168042278147489);
-            let c614: T = c612 - c613;
-            let c615: T = c577 - c580;
-            let c617: T = c615
-                * <T as ::mpc_runtime::Scalar>::constant(0.460056184546523);
-            let c618: T = c561 + c617;
-            let c621: T = <T as ::mpc_runtime::Scalar>::constant(0.4307282707102766)
-                * c615;
-            let c622: T = c565 + c621;
-            let c626: T = c615
-                * <T as ::mpc_runtime::Scalar>::constant(2.168042278147489);
-            let c627: T = c570 + c626;
-            let c634: T = self.obs[12usize][0usize];
-            let c635: T = self.obs[12usize][1usize];
-            let c636: T = self.obs[12usize][2usize];
-            let c637: T = reference.track[12usize][0usize];
-            let c658: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.0243738083391799);
-            let c659: T = c635 - c658;
-            let c660: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.02723868606762921);
-            let c661: T = c659 - c660;
-            let c662: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.4530699977212013);
-            let c663: T = c661 - c662;
-            let c666: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.04865836069531309);
-            let c667: T = c636 - c666;
-            let c668: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.0460056184546523);
-            let c669: T = c667 - c668;
-            let c670: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.25987705488577656);
-            let c671: T = c669 - c670;
-            let c672: T = c634 - c637;
-            let c674: T = c672
-                * <T as ::mpc_runtime::Scalar>::constant(0.4865836069531309);
-            let c675: T = c618 + c674;
-            let c678: T = <T as ::mpc_runtime::Scalar>::constant(0.460056184546523)
-                * c672;
-            let c679: T = c622 + c678;
-            let c683: T = c672
-                * <T as ::mpc_runtime::Scalar>::constant(2.5987705488577655);
-            let c684: T = c627 + c683;
-            let c691: T = self.obs[13usize][0usize];
-            let c692: T = self.obs[13usize][1usize];
-            let c693: T = self.obs[13usize][2usize];
-            let c694: T = reference.track[13usize][0usize];
-            let c715: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.02143754884821442);
-            let c716: T = c692 - c715;
-            let c717: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.0243738083391799);
-            let c718: T = c716 - c717;
-            let c719: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.48030868378883057);
-            let c720: T = c718 - c719;
-            let c723: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.05102273167419235);
-            let c724: T = c693 - c723;
-            let c725: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.04865836069531309);
-            let c726: T = c724 - c725;
-            let c727: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.30588267334042885);
-            let c728: T = c726 - c727;
-            let c729: T = c691 - c694;
-            let c731: T = c729
-                * <T as ::mpc_runtime::Scalar>::constant(0.5102273167419235);
-            let c732: T = c675 + c731;
-            let c735: T = <T as ::mpc_runtime::Scalar>::constant(0.4865836069531309)
-                * c729;
-            let c736: T = c679 + c735;
-            let c740: T = c729
-                * <T as ::mpc_runtime::Scalar>::constant(3.0588267334042882);
-            let c741: T = c684 + c740;
-            let c748: T = self.obs[14usize][0usize];
-            let c749: T = self.obs[14usize][1usize];
-            let c750: T = self.obs[14usize][2usize];
-            let c751: T = reference.track[14usize][0usize];
-            let c772: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.018445763789283615);
-            let c773: T = c749 - c772;
-            let c774: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.02143754884821442);
-            let c775: T = c773 - c774;
-            let c776: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.5046824921280104);
-            let c777: T = c775 - c776;
-            let c780: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.05309198936999694);
-            let c781: T = c750 - c780;
-            let c782: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.05102273167419235);
-            let c783: T = c781 - c782;
-            let c784: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.35454103403574194);
-            let c785: T = c783 - c784;
-            let c786: T = c748 - c751;
-            let c788: T = c786
-                * <T as ::mpc_runtime::Scalar>::constant(0.5309198936999694);
-            let c789: T = c732 + c788;
-            let c792: T = <T as ::mpc_runtime::Scalar>::constant(0.5102273167419235)
-                * c786;
-            let c793: T = c736 + c792;
-            let c797: T = c786
-                * <T as ::mpc_runtime::Scalar>::constant(3.5454103403574195);
-            let c798: T = c741 + c797;
-            qp.g[0usize] = c789;
-            qp.g[1usize] = c793;
-            qp.g[2usize] = c798;
-            self.offset[0usize + 0usize] = c40;
-            self.offset[15usize + 0usize] = c40;
-            self.offset[30usize + 0usize] = c43;
-            self.offset[0usize + 1usize] = c68;
-            self.offset[15usize + 1usize] = c68;
-            self.offset[30usize + 1usize] = c73;
-            self.offset[0usize + 2usize] = c105;
-            self.offset[15usize + 2usize] = c105;
-            self.offset[30usize + 2usize] = c112;
-            self.offset[0usize + 3usize] = c150;
-            self.offset[15usize + 3usize] = c150;
-            self.offset[30usize + 3usize] = c158;
-            self.offset[0usize + 4usize] = c207;
-            self.offset[15usize + 4usize] = c207;
-            self.offset[30usize + 4usize] = c215;
-            self.offset[0usize + 5usize] = c264;
-            self.offset[15usize + 5usize] = c264;
-            self.offset[30usize + 5usize] = c272;
-            self.offset[0usize + 6usize] = c321;
-            self.offset[15usize + 6usize] = c321;
-            self.offset[30usize + 6usize] = c329;
-            self.offset[0usize + 7usize] = c378;
-            self.offset[15usize + 7usize] = c378;
-            self.offset[30usize + 7usize] = c386;
-            self.offset[0usize + 8usize] = c435;
-            self.offset[15usize + 8usize] = c435;
-            self.offset[30usize + 8usize] = c443;
-            self.offset[0usize + 9usize] = c492;
-            self.offset[15usize + 9usize] = c492;
-            self.offset[30usize + 9usize] = c500;
-            self.offset[0usize + 10usize] = c549;
-            self.offset[15usize + 10usize] = c549;
-            self.offset[30usize + 10usize] = c557;
-            self.offset[0usize + 11usize] = c606;
-            self.offset[15usize + 11usize] = c606;
-            self.offset[30usize + 11usize] = c614;
-            self.offset[0usize + 12usize] = c663;
-            self.offset[15usize + 12usize] = c663;
-            self.offset[30usize + 12usize] = c671;
-            self.offset[0usize + 13usize] = c720;
-            self.offset[15usize + 13usize] = c720;
-            self.offset[30usize + 13usize] = c728;
-            self.offset[0usize + 14usize] = c777;
-            self.offset[15usize + 14usize] = c777;
-            self.offset[30usize + 14usize] = c785;
+            let c0: T = moves[0][0];
+            let c1: T = moves[1][0];
+            let c2: T = moves[2][0];
+            let c8: T = uref[0] * T::constant(-0.1);
+            let c15: T = c1 * T::constant(-0.02);
+            let c40: T = self.obs[0][1] - c0 * T::constant(0.04975);
+            let c43: T = self.obs[0][2] - c0 * T::constant(0.0012500000000000002);
+            let c68: T = self.obs[1][1] - c0 * T::constant(0.0486356)
+                - c1 * T::constant(0.04975);
+            let c73: T = self.obs[1][2] - c0 * T::constant(0.006198562500000001)
+                - c1 * T::constant(0.0012500000000000002);
+            let c74: T = self.obs[1][0] - reference.track[1][0];
+            let c105: T = self.obs[2][1] - c0 * T::constant(0.047298578575625)
+                - c1 * T::constant(0.0486356) - c2 * T::constant(0.04975);
+            let c112: T = self.obs[2][2] - c0 * T::constant(0.011030056496875003)
+                - c1 * T::constant(0.006198562500000001)
+                - c2 * T::constant(0.0012500000000000002);
+            let c113: T = self.obs[2][0] - reference.track[2][0];
+            let c150: T = self.obs[3][1] - c0 * T::constant(0.045749468328031)
+                - c1 * T::constant(0.047298578575625) - c2 * T::constant(0.0983856);
+            let c158: T = self.obs[3][2] - c0 * T::constant(0.015722477494528597)
+                - c1 * T::constant(0.011030056496875003)
+                - c2 * T::constant(0.007448562500000001);
+            let c159: T = self.obs[3][0] - reference.track[3][0];
+            let c207: T = self.obs[4][1] - c0 * T::constant(0.04399967381754035)
+                - c1 * T::constant(0.045749468328031)
+                - c2 * T::constant(0.145684178575625);
+            let c215: T = self.obs[4][2] - c0 * T::constant(0.02025489649629952)
+                - c1 * T::constant(0.015722477494528597)
+                - c2 * T::constant(0.018478618996875005);
+            let c216: T = self.obs[4][0] - reference.track[4][0];
+            let c264: T = self.obs[5][1] - c0 * T::constant(0.042061399615608466)
+                - c1 * T::constant(0.04399967381754035)
+                - c2 * T::constant(0.191433646903656);
+            let c272: T = self.obs[5][2] - c0 * T::constant(0.024607545420524412)
+                - c1 * T::constant(0.02025489649629952)
+                - c2 * T::constant(0.0342010964914036);
+            let c273: T = self.obs[5][0] - reference.track[5][0];
+            let c321: T = self.obs[6][1] - c0 * T::constant(0.039947575629067256)
+                - c1 * T::constant(0.042061399615608466)
+                - c2 * T::constant(0.23543332072119638);
+            let c329: T = self.obs[6][2] - c0 * T::constant(0.0287618952505018)
+                - c1 * T::constant(0.024607545420524412)
+                - c2 * T::constant(0.05445599298770312);
+            let c330: T = self.obs[6][0] - reference.track[6][0];
+            let c378: T = self.obs[7][1] - c0 * T::constant(0.03767178011580002)
+                - c1 * T::constant(0.039947575629067256)
+                - c2 * T::constant(0.27749472033680483);
+            let c386: T = self.obs[7][2] - c0 * T::constant(0.032700726656530864)
+                - c1 * T::constant(0.0287618952505018)
+                - c2 * T::constant(0.07906353840822754);
+            let c387: T = self.obs[7][0] - reference.track[7][0];
+            let c435: T = self.obs[8][1] - c0 * T::constant(0.03524816081518844)
+                - c1 * T::constant(0.03767178011580002)
+                - c2 * T::constant(0.31744229596587215);
+            let c443: T = self.obs[8][2] - c0 * T::constant(0.0364081928697323)
+                - c1 * T::constant(0.032700726656530864)
+                - c2 * T::constant(0.10782543365872933);
+            let c444: T = self.obs[8][0] - reference.track[8][0];
+            let c492: T = self.obs[9][1] - c0 * T::constant(0.032691354618678024)
+                - c1 * T::constant(0.03524816081518844)
+                - c2 * T::constant(0.35511407608167217);
+            let c500: T = self.obs[9][2] - c0 * T::constant(0.039869874629756386)
+                - c1 * T::constant(0.0364081928697323)
+                - c2 * T::constant(0.1405261603152602);
+            let c501: T = self.obs[9][0] - reference.track[9][0];
+            let c549: T = self.obs[10][1] - c0 * T::constant(0.0300164062056626)
+                - c1 * T::constant(0.032691354618678024)
+                - c2 * T::constant(0.3903622368968606);
+            let c557: T = self.obs[10][2] - c0 * T::constant(0.04307282707102766)
+                - c1 * T::constant(0.039869874629756386)
+                - c2 * T::constant(0.1769343531849925);
+            let c558: T = self.obs[10][0] - reference.track[10][0];
+            let c606: T = self.obs[11][1] - c0 * T::constant(0.02723868606762921)
+                - c1 * T::constant(0.0300164062056626)
+                - c2 * T::constant(0.4230535915155387);
+            let c614: T = self.obs[11][2] - c0 * T::constant(0.0460056184546523)
+                - c1 * T::constant(0.04307282707102766)
+                - c2 * T::constant(0.2168042278147489);
+            let c615: T = self.obs[11][0] - reference.track[11][0];
+            let c663: T = self.obs[12][1] - c0 * T::constant(0.0243738083391799)
+                - c1 * T::constant(0.02723868606762921)
+                - c2 * T::constant(0.4530699977212013);
+            let c671: T = self.obs[12][2] - c0 * T::constant(0.04865836069531309)
+                - c1 * T::constant(0.0460056184546523)
+                - c2 * T::constant(0.25987705488577656);
+            let c672: T = self.obs[12][0] - reference.track[12][0];
+            let c720: T = self.obs[13][1] - c0 * T::constant(0.02143754884821442)
+                - c1 * T::constant(0.0243738083391799)
+                - c2 * T::constant(0.48030868378883057);
+            let c728: T = self.obs[13][2] - c0 * T::constant(0.05102273167419235)
+                - c1 * T::constant(0.04865836069531309)
+                - c2 * T::constant(0.30588267334042885);
+            let c729: T = self.obs[13][0] - reference.track[13][0];
+            let c777: T = self.obs[14][1] - c0 * T::constant(0.018445763789283615)
+                - c1 * T::constant(0.02143754884821442)
+                - c2 * T::constant(0.5046824921280104);
+            let c785: T = self.obs[14][2] - c0 * T::constant(0.05309198936999694)
+                - c1 * T::constant(0.05102273167419235)
+                - c2 * T::constant(0.35454103403574194);
+            let c786: T = self.obs[14][0] - reference.track[14][0];
+            let c789: T = c8 + uprev[0] * T::constant(-0.02) + c0 * T::constant(0.14)
+                + c15
+                + (self.obs[0][0] - reference.track[0][0])
+                    * T::constant(0.012500000000000002)
+                + c74 * T::constant(0.06198562500000001)
+                + c113 * T::constant(0.11030056496875003)
+                + c159 * T::constant(0.15722477494528597)
+                + c216 * T::constant(0.2025489649629952)
+                + c273 * T::constant(0.24607545420524413)
+                + c330 * T::constant(0.287618952505018)
+                + c387 * T::constant(0.32700726656530865)
+                + c444 * T::constant(0.364081928697323)
+                + c501 * T::constant(0.39869874629756386)
+                + c558 * T::constant(0.4307282707102766)
+                + c615 * T::constant(0.460056184546523)
+                + c672 * T::constant(0.4865836069531309)
+                + c729 * T::constant(0.5102273167419235)
+                + c786 * T::constant(0.5309198936999694);
+            let c793: T = c8 + c0 * T::constant(-0.02) + c1 * T::constant(0.14)
+                + c2 * T::constant(-0.02) + T::constant(0.012500000000000002) * c74
+                + T::constant(0.06198562500000001) * c113
+                + T::constant(0.11030056496875003) * c159
+                + T::constant(0.15722477494528597) * c216
+                + T::constant(0.2025489649629952) * c273
+                + T::constant(0.24607545420524413) * c330
+                + T::constant(0.287618952505018) * c387
+                + T::constant(0.32700726656530865) * c444
+                + T::constant(0.364081928697323) * c501
+                + T::constant(0.39869874629756386) * c558
+                + T::constant(0.4307282707102766) * c615
+                + T::constant(0.460056184546523) * c672
+                + T::constant(0.4865836069531309) * c729
+                + T::constant(0.5102273167419235) * c786;
+            let c798: T = c8 + c15 + c2 * T::constant(0.12000000000000001)
+                + T::constant(0.012500000000000002) * c113
+                + c159 * T::constant(0.07448562500000001)
+                + c216 * T::constant(0.18478618996875004)
+                + c273 * T::constant(0.342010964914036)
+                + c330 * T::constant(0.5445599298770312)
+                + c387 * T::constant(0.7906353840822754)
+                + c444 * T::constant(1.0782543365872934)
+                + c501 * T::constant(1.405261603152602)
+                + c558 * T::constant(1.769343531849925)
+                + c615 * T::constant(2.168042278147489)
+                + c672 * T::constant(2.5987705488577655)
+                + c729 * T::constant(3.0588267334042882)
+                + c786 * T::constant(3.5454103403574195);
+            qp.g[0] = c789;
+            qp.g[1] = c793;
+            qp.g[2] = c798;
+            self.offset[0 + 0] = c40;
+            self.offset[15 + 0] = c40;
+            self.offset[30 + 0] = c43;
+            self.offset[0 + 1] = c68;
+            self.offset[15 + 1] = c68;
+            self.offset[30 + 1] = c73;
+            self.offset[0 + 2] = c105;
+            self.offset[15 + 2] = c105;
+            self.offset[30 + 2] = c112;
+            self.offset[0 + 3] = c150;
+            self.offset[15 + 3] = c150;
+            self.offset[30 + 3] = c158;
+            self.offset[0 + 4] = c207;
+            self.offset[15 + 4] = c207;
+            self.offset[30 + 4] = c215;
+            self.offset[0 + 5] = c264;
+            self.offset[15 + 5] = c264;
+            self.offset[30 + 5] = c272;
+            self.offset[0 + 6] = c321;
+            self.offset[15 + 6] = c321;
+            self.offset[30 + 6] = c329;
+            self.offset[0 + 7] = c378;
+            self.offset[15 + 7] = c378;
+            self.offset[30 + 7] = c386;
+            self.offset[0 + 8] = c435;
+            self.offset[15 + 8] = c435;
+            self.offset[30 + 8] = c443;
+            self.offset[0 + 9] = c492;
+            self.offset[15 + 9] = c492;
+            self.offset[30 + 9] = c500;
+            self.offset[0 + 10] = c549;
+            self.offset[15 + 10] = c549;
+            self.offset[30 + 10] = c557;
+            self.offset[0 + 11] = c606;
+            self.offset[15 + 11] = c606;
+            self.offset[30 + 11] = c614;
+            self.offset[0 + 12] = c663;
+            self.offset[15 + 12] = c663;
+            self.offset[30 + 12] = c671;
+            self.offset[0 + 13] = c720;
+            self.offset[15 + 13] = c720;
+            self.offset[30 + 13] = c728;
+            self.offset[0 + 14] = c777;
+            self.offset[15 + 14] = c777;
+            self.offset[30 + 14] = c785;
         }
     }
     #[inline(always)]
@@ -1441,7 +838,7 @@ for MassSpringKernels<T> {
         }
         for k in 0..15usize {
             let r = 30usize + k;
-            qp.uba[r] = <T as ::mpc_runtime::Scalar>::constant(1.5) - self.offset[r];
+            qp.uba[r] = T::constant(1.5) - self.offset[r];
         }
     }
     fn increment_limits(params: &MassSpringParams<T>) -> [(T, T); 1usize] {
@@ -1477,24 +874,18 @@ for MassSpringKernels<T> {
             self.jac[k] = jac;
             let (obs, obs_jac) = MassSpring::observe(&next, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let v = -p[1usize] - obs[1usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
             }
             let v = obs[1usize] - p[1usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
             }
-            let v = obs[2usize] - <T as ::mpc_runtime::Scalar>::constant(1.5);
+            let v = obs[2usize] - T::constant(1.5);
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(50.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(0.5) * v * v;
+                cost += T::constant(50.0) * v + T::constant(0.5) * v * v;
             }
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
@@ -1510,43 +901,29 @@ for MassSpringKernels<T> {
         for k in (0..15usize).rev() {
             let obs = &self.obs[k];
             let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
-            dy[0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(20.0)
-                    * (obs[0usize] - reference.track[k][0usize]);
+            dy[0usize] += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
             let v = -p[1usize] - obs[1usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
                 dy[1usize]
                     += -<T as ::mpc_runtime::Real>::ONE
-                        * (<T as ::mpc_runtime::Scalar>::constant(100.0)
-                            + <T as ::mpc_runtime::Scalar>::constant(2.0) * v);
+                        * (T::constant(100.0) + T::constant(2.0) * v);
             }
             let v = obs[1usize] - p[1usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
                 dy[1usize]
                     += <T as ::mpc_runtime::Real>::ONE
-                        * (<T as ::mpc_runtime::Scalar>::constant(100.0)
-                            + <T as ::mpc_runtime::Scalar>::constant(2.0) * v);
+                        * (T::constant(100.0) + T::constant(2.0) * v);
             }
-            let v = obs[2usize] - <T as ::mpc_runtime::Scalar>::constant(1.5);
+            let v = obs[2usize] - T::constant(1.5);
             if v > <T as ::mpc_runtime::Real>::ZERO {
                 dy[2usize]
                     += <T as ::mpc_runtime::Real>::ONE
-                        * (<T as ::mpc_runtime::Scalar>::constant(50.0)
-                            + <T as ::mpc_runtime::Scalar>::constant(1.0) * v);
+                        * (T::constant(50.0) + T::constant(1.0) * v);
             }
             let c: [[T; 2usize]; 3usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(2.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                ],
+                [T::constant(1.0), T::constant(0.0)],
+                [T::constant(0.0), T::constant(1.0)],
+                [T::constant(2.0), T::constant(0.0)],
             ];
             for o in 0..3usize {
                 for i in 0..2usize {
@@ -1554,8 +931,8 @@ for MassSpringKernels<T> {
                 }
             }
             let b: [[T; 1usize]; 2usize] = [
-                [<T as ::mpc_runtime::Scalar>::constant(0.0006250000000000001)],
-                [<T as ::mpc_runtime::Scalar>::constant(0.04975)],
+                [T::constant(0.0006250000000000001)],
+                [T::constant(0.04975)],
             ];
             let m = k.min(2usize);
             for i in 0..1usize {
@@ -1564,14 +941,8 @@ for MassSpringKernels<T> {
                 }
             }
             let a: [[T; 2usize]; 2usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.99875),
-                    <T as ::mpc_runtime::Scalar>::constant(0.04975),
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(-0.0995),
-                    <T as ::mpc_runtime::Scalar>::constant(0.97885),
-                ],
+                [T::constant(0.99875), T::constant(0.04975)],
+                [T::constant(-0.0995), T::constant(0.97885)],
             ];
             lambda = ::core::array::from_fn(|i| {
                 let mut s = <T as ::mpc_runtime::Real>::ZERO;
@@ -1584,23 +955,18 @@ for MassSpringKernels<T> {
         for j in 0..3usize {
             let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
             grad[j * 1usize + 0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.1)
-                    * (moves[j][0usize] - uref[0usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.02)
-                        * (moves[j][0usize] - previous);
+                += T::constant(0.1) * (moves[j][0usize] - uref[0usize])
+                    + T::constant(0.02) * (moves[j][0usize] - previous);
             if j > 0 {
                 grad[(j - 1) * 1usize + 0usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.02)
-                        * (moves[j][0usize] - previous);
+                    -= T::constant(0.02) * (moves[j][0usize] - previous);
             }
         }
         for j in 0..3usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.05) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.01) * d * d;
+            cost += T::constant(0.05) * e * e + T::constant(0.01) * d * d;
         }
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -1628,33 +994,25 @@ for MassSpringKernels<T> {
             states[k] = x;
             let obs = MassSpring::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let v = -p[1usize] - obs[1usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
             }
             let v = obs[1usize] - p[1usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
             }
-            let v = obs[2usize] - <T as ::mpc_runtime::Scalar>::constant(1.5);
+            let v = obs[2usize] - T::constant(1.5);
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(50.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(0.5) * v * v;
+                cost += T::constant(50.0) * v + T::constant(0.5) * v * v;
             }
         }
         for j in 0..3usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.05) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.01) * d * d;
+            cost += T::constant(0.05) * e * e + T::constant(0.01) * d * d;
         }
         (cost, states)
     }

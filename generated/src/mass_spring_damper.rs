@@ -170,13 +170,8 @@ impl MassSpringDamper {
         u: &[S; 1usize],
         p: &[S; 0usize],
     ) -> [S; 2usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = u[0usize];
-        let t4: S = t0 * <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t5: S = t2 - t4;
-        let t7: S = t1 * <S as ::mpc_runtime::Scalar>::constant(0.8);
-        let t8: S = t5 - t7;
+        let t1: S = x[1];
+        let t8: S = u[0] - x[0] * S::constant(4.0) - t1 * S::constant(0.8);
         [t1, t8]
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
@@ -187,49 +182,24 @@ impl MassSpringDamper {
         u: &[S; 1usize],
         p: &[S; 0usize],
     ) -> [S; 2usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = u[0usize];
-        let t4: S = t0 * <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t5: S = t2 - t4;
-        let t7: S = t1 * <S as ::mpc_runtime::Scalar>::constant(0.8);
-        let t8: S = t5 - t7;
-        let t11: S = t1 * <S as ::mpc_runtime::Scalar>::constant(0.025);
-        let t12: S = t0 + t11;
-        let t13: S = t8 * <S as ::mpc_runtime::Scalar>::constant(0.025);
-        let t14: S = t1 + t13;
-        let t15: S = <S as ::mpc_runtime::Scalar>::constant(4.0) * t12;
-        let t16: S = t2 - t15;
-        let t17: S = <S as ::mpc_runtime::Scalar>::constant(0.8) * t14;
-        let t18: S = t16 - t17;
-        let t19: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t14;
-        let t20: S = t0 + t19;
-        let t21: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t18;
-        let t22: S = t1 + t21;
-        let t23: S = <S as ::mpc_runtime::Scalar>::constant(4.0) * t20;
-        let t24: S = t2 - t23;
-        let t25: S = <S as ::mpc_runtime::Scalar>::constant(0.8) * t22;
-        let t26: S = t24 - t25;
-        let t28: S = t22 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t29: S = t0 + t28;
-        let t30: S = t26 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t31: S = t1 + t30;
-        let t32: S = <S as ::mpc_runtime::Scalar>::constant(4.0) * t29;
-        let t33: S = t2 - t32;
-        let t34: S = <S as ::mpc_runtime::Scalar>::constant(0.8) * t31;
-        let t35: S = t33 - t34;
-        let t36: S = t14 + t22;
-        let t38: S = t36 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t39: S = t1 + t38;
-        let t40: S = t31 + t39;
-        let t42: S = t40 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333);
-        let t43: S = t0 + t42;
-        let t44: S = t18 + t26;
-        let t45: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t44;
-        let t46: S = t8 + t45;
-        let t47: S = t35 + t46;
-        let t48: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t47;
-        let t49: S = t1 + t48;
+        let t0: S = x[0];
+        let t1: S = x[1];
+        let t2: S = u[0];
+        let t8: S = t2 - t0 * S::constant(4.0) - t1 * S::constant(0.8);
+        let t14: S = t1 + t8 * S::constant(0.025);
+        let t18: S = t2 - S::constant(4.0) * (t0 + t1 * S::constant(0.025))
+            - S::constant(0.8) * t14;
+        let t22: S = t1 + S::constant(0.025) * t18;
+        let t26: S = t2 - S::constant(4.0) * (t0 + S::constant(0.025) * t14)
+            - S::constant(0.8) * t22;
+        let t31: S = t1 + t26 * S::constant(0.05);
+        let t43: S = t0
+            + (t31 + (t1 + (t14 + t22) * S::constant(2.0)))
+                * S::constant(0.008333333333333333);
+        let t49: S = t1
+            + S::constant(0.008333333333333333)
+                * (t2 - S::constant(4.0) * (t0 + t22 * S::constant(0.05))
+                    - S::constant(0.8) * t31 + (t8 + S::constant(2.0) * (t18 + t26)));
         [t43, t49]
     }
     /// The declared outputs.
@@ -249,49 +219,24 @@ impl MassSpringDamper {
         u: &[S; 1usize],
         p: &[S; 0usize],
     ) -> ([S; 2usize], [S; 0usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = u[0usize];
-        let t4: S = t0 * <S as ::mpc_runtime::Scalar>::constant(4.0);
-        let t5: S = t2 - t4;
-        let t7: S = t1 * <S as ::mpc_runtime::Scalar>::constant(0.8);
-        let t8: S = t5 - t7;
-        let t11: S = t1 * <S as ::mpc_runtime::Scalar>::constant(0.025);
-        let t12: S = t0 + t11;
-        let t13: S = t8 * <S as ::mpc_runtime::Scalar>::constant(0.025);
-        let t14: S = t1 + t13;
-        let t15: S = <S as ::mpc_runtime::Scalar>::constant(4.0) * t12;
-        let t16: S = t2 - t15;
-        let t17: S = <S as ::mpc_runtime::Scalar>::constant(0.8) * t14;
-        let t18: S = t16 - t17;
-        let t19: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t14;
-        let t20: S = t0 + t19;
-        let t21: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t18;
-        let t22: S = t1 + t21;
-        let t23: S = <S as ::mpc_runtime::Scalar>::constant(4.0) * t20;
-        let t24: S = t2 - t23;
-        let t25: S = <S as ::mpc_runtime::Scalar>::constant(0.8) * t22;
-        let t26: S = t24 - t25;
-        let t28: S = t22 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t29: S = t0 + t28;
-        let t30: S = t26 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t31: S = t1 + t30;
-        let t32: S = <S as ::mpc_runtime::Scalar>::constant(4.0) * t29;
-        let t33: S = t2 - t32;
-        let t34: S = <S as ::mpc_runtime::Scalar>::constant(0.8) * t31;
-        let t35: S = t33 - t34;
-        let t36: S = t14 + t22;
-        let t38: S = t36 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t39: S = t1 + t38;
-        let t40: S = t31 + t39;
-        let t42: S = t40 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333);
-        let t43: S = t0 + t42;
-        let t44: S = t18 + t26;
-        let t45: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t44;
-        let t46: S = t8 + t45;
-        let t47: S = t35 + t46;
-        let t48: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t47;
-        let t49: S = t1 + t48;
+        let t0: S = x[0];
+        let t1: S = x[1];
+        let t2: S = u[0];
+        let t8: S = t2 - t0 * S::constant(4.0) - t1 * S::constant(0.8);
+        let t14: S = t1 + t8 * S::constant(0.025);
+        let t18: S = t2 - S::constant(4.0) * (t0 + t1 * S::constant(0.025))
+            - S::constant(0.8) * t14;
+        let t22: S = t1 + S::constant(0.025) * t18;
+        let t26: S = t2 - S::constant(4.0) * (t0 + S::constant(0.025) * t14)
+            - S::constant(0.8) * t22;
+        let t31: S = t1 + t26 * S::constant(0.05);
+        let t43: S = t0
+            + (t31 + (t1 + (t14 + t22) * S::constant(2.0)))
+                * S::constant(0.008333333333333333);
+        let t49: S = t1
+            + S::constant(0.008333333333333333)
+                * (t2 - S::constant(4.0) * (t0 + t22 * S::constant(0.05))
+                    - S::constant(0.8) * t31 + (t8 + S::constant(2.0) * (t18 + t26)));
         ([t43, t49], [])
     }
     ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
@@ -301,8 +246,8 @@ impl MassSpringDamper {
         x: &[S; 2usize],
         p: &[S; 0usize],
     ) -> ([S; 2usize], [S; 0usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
+        let t0: S = x[0];
+        let t1: S = x[1];
         ([t0, t1], [])
     }
     /// The observed quantities alone (what the objective needs).
@@ -312,8 +257,8 @@ impl MassSpringDamper {
         x: &[S; 2usize],
         p: &[S; 0usize],
     ) -> [S; 2usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
+        let t0: S = x[0];
+        let t1: S = x[1];
         [t0, t1]
     }
 }
@@ -413,747 +358,275 @@ for MassSpringDamperKernels<T> {
     const GRADIENT_OPERATIONS: usize = MassSpringDamper::GRADIENT_OPERATIONS;
     const OBJECTIVE_OPERATIONS: usize = MassSpringDamper::OBJECTIVE_OPERATIONS;
     fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 64usize, 60usize>) {
-        qp.h[0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.802037857634591);
-        qp.h[1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.48008281907086053,
-        );
-        qp.h[0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.48008281907086053,
-        );
-        qp.h[1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.8035336690164191,
-        );
-        qp.h[2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.5727509208788999,
-        );
-        qp.h[0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.5727509208788999,
-        );
-        qp.h[2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.48133270592142413,
-        );
-        qp.h[1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.48133270592142413,
-        );
-        qp.h[2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.8043385083748305,
-        );
-        qp.h[3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(5.955403928742563);
-        qp.h[0usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(5.955403928742563);
-        qp.h[3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(6.479903884705138);
-        qp.h[1usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(6.479903884705138);
-        qp.h[3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(6.859751704701009);
-        qp.h[2usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(6.859751704701009);
-        qp.h[3usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(151.7101884125776);
-        qp.a[0usize + 0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04893153333333333,
-        );
-        qp.a[0usize + 0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.a[0usize + 0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.a[0usize + 0usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.a[30usize + 0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04893153333333333,
-        );
-        qp.a[30usize + 0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.a[30usize + 0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.a[30usize + 0usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.a[0usize + 1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0465336487616969,
-        );
-        qp.a[0usize + 1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04893153333333333,
-        );
-        qp.a[0usize + 1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.a[0usize + 1usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.a[30usize + 1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0465336487616969,
-        );
-        qp.a[30usize + 1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04893153333333333,
-        );
-        qp.a[30usize + 1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.a[30usize + 1usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.a[0usize + 2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04377401419856881,
-        );
-        qp.a[0usize + 2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0465336487616969,
-        );
-        qp.a[0usize + 2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04893153333333333,
-        );
-        qp.a[0usize + 2usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.a[30usize + 2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04377401419856881,
-        );
-        qp.a[30usize + 2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0465336487616969,
-        );
-        qp.a[30usize + 2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04893153333333333,
-        );
-        qp.a[30usize + 2usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.a[0usize + 3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0406938431542533,
-        );
-        qp.a[0usize + 3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04377401419856881,
-        );
-        qp.a[0usize + 3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0465336487616969,
-        );
-        qp.a[0usize + 3usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04893153333333333,
-        );
-        qp.a[30usize + 3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0406938431542533,
-        );
-        qp.a[30usize + 3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04377401419856881,
-        );
-        qp.a[30usize + 3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0465336487616969,
-        );
-        qp.a[30usize + 3usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04893153333333333,
-        );
-        qp.a[0usize + 4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03733587262211058,
-        );
-        qp.a[0usize + 4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0406938431542533,
-        );
-        qp.a[0usize + 4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04377401419856881,
-        );
-        qp.a[0usize + 4usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.09546518209503023,
-        );
-        qp.a[30usize + 4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03733587262211058,
-        );
-        qp.a[30usize + 4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0406938431542533,
-        );
-        qp.a[30usize + 4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.04377401419856881,
-        );
-        qp.a[30usize + 4usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.09546518209503023,
-        );
-        qp.a[0usize + 5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03374388475625028,
-        );
-        qp.a[0usize + 5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03733587262211058,
-        );
-        qp.a[0usize + 5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0406938431542533,
-        );
-        qp.a[0usize + 5usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.13923919629359904,
-        );
-        qp.a[30usize + 5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03374388475625028,
-        );
-        qp.a[30usize + 5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03733587262211058,
-        );
-        qp.a[30usize + 5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0406938431542533,
-        );
-        qp.a[30usize + 5usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.13923919629359904,
-        );
-        qp.a[0usize + 6usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.029962237067660862,
-        );
-        qp.a[0usize + 6usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03374388475625028,
-        );
-        qp.a[0usize + 6usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03733587262211058,
-        );
-        qp.a[0usize + 6usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.17993303944785233,
-        );
-        qp.a[30usize + 6usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.029962237067660862,
-        );
-        qp.a[30usize + 6usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03374388475625028,
-        );
-        qp.a[30usize + 6usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03733587262211058,
-        );
-        qp.a[30usize + 6usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.17993303944785233,
-        );
-        qp.a[0usize + 7usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.026035405406239772,
-        );
-        qp.a[0usize + 7usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.029962237067660862,
-        );
-        qp.a[0usize + 7usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03374388475625028,
-        );
-        qp.a[0usize + 7usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.2172689120699629,
-        );
-        qp.a[30usize + 7usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.026035405406239772,
-        );
-        qp.a[30usize + 7usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.029962237067660862,
-        );
-        qp.a[30usize + 7usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.03374388475625028,
-        );
-        qp.a[30usize + 7usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.2172689120699629,
-        );
-        qp.a[0usize + 8usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.022007543703629086,
-        );
-        qp.a[0usize + 8usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.026035405406239772,
-        );
-        qp.a[0usize + 8usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.029962237067660862,
-        );
-        qp.a[0usize + 8usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.2510127968262132,
-        );
-        qp.a[30usize + 8usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.022007543703629086,
-        );
-        qp.a[30usize + 8usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.026035405406239772,
-        );
-        qp.a[30usize + 8usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.029962237067660862,
-        );
-        qp.a[30usize + 8usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.2510127968262132,
-        );
-        qp.a[0usize + 9usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.01792206413174054,
-        );
-        qp.a[0usize + 9usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.022007543703629086,
-        );
-        qp.a[0usize + 9usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.026035405406239772,
-        );
-        qp.a[0usize + 9usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.28097503389387407,
-        );
-        qp.a[30usize + 9usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.01792206413174054,
-        );
-        qp.a[30usize + 9usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.022007543703629086,
-        );
-        qp.a[30usize + 9usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.026035405406239772,
-        );
-        qp.a[30usize + 9usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.28097503389387407,
-        );
-        qp.a[0usize + 10usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.013821240988583519,
-        );
-        qp.a[0usize + 10usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.01792206413174054,
-        );
-        qp.a[0usize + 10usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.022007543703629086,
-        );
-        qp.a[0usize + 10usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.30701043930011385,
-        );
-        qp.a[30usize + 10usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.013821240988583519,
-        );
-        qp.a[30usize + 10usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.01792206413174054,
-        );
-        qp.a[30usize + 10usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.022007543703629086,
-        );
-        qp.a[30usize + 10usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.30701043930011385,
-        );
-        qp.a[0usize + 11usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0097458412607637,
-        );
-        qp.a[0usize + 11usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.013821240988583519,
-        );
-        qp.a[0usize + 11usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.01792206413174054,
-        );
-        qp.a[0usize + 11usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3290179830037429,
-        );
-        qp.a[30usize + 11usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0097458412607637,
-        );
-        qp.a[30usize + 11usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.013821240988583519,
-        );
-        qp.a[30usize + 11usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.01792206413174054,
-        );
-        qp.a[30usize + 11usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3290179830037429,
-        );
-        qp.a[0usize + 12usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.005734784435090292,
-        );
-        qp.a[0usize + 12usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0097458412607637,
-        );
-        qp.a[0usize + 12usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.013821240988583519,
-        );
-        qp.a[0usize + 12usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.34694004713548343,
-        );
-        qp.a[30usize + 12usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.005734784435090292,
-        );
-        qp.a[30usize + 12usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0097458412607637,
-        );
-        qp.a[30usize + 12usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.013821240988583519,
-        );
-        qp.a[30usize + 12usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.34694004713548343,
-        );
-        qp.a[0usize + 13usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0018248337443842436,
-        );
-        qp.a[0usize + 13usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.005734784435090292,
-        );
-        qp.a[0usize + 13usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0097458412607637,
-        );
-        qp.a[0usize + 13usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.36076128812406694,
-        );
-        qp.a[30usize + 13usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0018248337443842436,
-        );
-        qp.a[30usize + 13usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.005734784435090292,
-        );
-        qp.a[30usize + 13usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0097458412607637,
-        );
-        qp.a[30usize + 13usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.36076128812406694,
-        );
-        qp.a[0usize + 14usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0019496793609797994,
-        );
-        qp.a[0usize + 14usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0018248337443842436,
-        );
-        qp.a[0usize + 14usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.005734784435090292,
-        );
-        qp.a[0usize + 14usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3705071293848306,
-        );
-        qp.a[30usize + 14usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0019496793609797994,
-        );
-        qp.a[30usize + 14usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0018248337443842436,
-        );
-        qp.a[30usize + 14usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.005734784435090292,
-        );
-        qp.a[30usize + 14usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3705071293848306,
-        );
-        qp.a[0usize + 15usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.005557096119939996,
-        );
-        qp.a[0usize + 15usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0019496793609797994,
-        );
-        qp.a[0usize + 15usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0018248337443842436,
-        );
-        qp.a[0usize + 15usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3762419138199209,
-        );
-        qp.a[30usize + 15usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.005557096119939996,
-        );
-        qp.a[30usize + 15usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0019496793609797994,
-        );
-        qp.a[30usize + 15usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.0018248337443842436,
-        );
-        qp.a[30usize + 15usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3762419138199209,
-        );
-        qp.a[0usize + 16usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.008968635743996482,
-        );
-        qp.a[0usize + 16usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.005557096119939996,
-        );
-        qp.a[0usize + 16usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0019496793609797994,
-        );
-        qp.a[0usize + 16usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.37806674756430514,
-        );
-        qp.a[30usize + 16usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.008968635743996482,
-        );
-        qp.a[30usize + 16usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.005557096119939996,
-        );
-        qp.a[30usize + 16usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0019496793609797994,
-        );
-        qp.a[30usize + 16usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.37806674756430514,
-        );
-        qp.a[0usize + 17usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.012158564463021514,
-        );
-        qp.a[0usize + 17usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.008968635743996482,
-        );
-        qp.a[0usize + 17usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.005557096119939996,
-        );
-        qp.a[0usize + 17usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.37611706820332536,
-        );
-        qp.a[30usize + 17usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.012158564463021514,
-        );
-        qp.a[30usize + 17usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.008968635743996482,
-        );
-        qp.a[30usize + 17usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.005557096119939996,
-        );
-        qp.a[30usize + 17usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.37611706820332536,
-        );
-        qp.a[0usize + 18usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.015104328098803348,
-        );
-        qp.a[0usize + 18usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.012158564463021514,
-        );
-        qp.a[0usize + 18usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.008968635743996482,
-        );
-        qp.a[0usize + 18usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.37055997208338537,
-        );
-        qp.a[30usize + 18usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.015104328098803348,
-        );
-        qp.a[30usize + 18usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.012158564463021514,
-        );
-        qp.a[30usize + 18usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.008968635743996482,
-        );
-        qp.a[30usize + 18usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.37055997208338537,
-        );
-        qp.a[0usize + 19usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0177866482979305,
-        );
-        qp.a[0usize + 19usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.015104328098803348,
-        );
-        qp.a[0usize + 19usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.012158564463021514,
-        );
-        qp.a[0usize + 19usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3615913363393889,
-        );
-        qp.a[30usize + 19usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0177866482979305,
-        );
-        qp.a[30usize + 19usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.015104328098803348,
-        );
-        qp.a[30usize + 19usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.012158564463021514,
-        );
-        qp.a[30usize + 19usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3615913363393889,
-        );
-        qp.a[0usize + 20usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.020189582906399925,
-        );
-        qp.a[0usize + 20usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0177866482979305,
-        );
-        qp.a[0usize + 20usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.015104328098803348,
-        );
-        qp.a[0usize + 20usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3494327718763674,
-        );
-        qp.a[30usize + 20usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.020189582906399925,
-        );
-        qp.a[30usize + 20usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0177866482979305,
-        );
-        qp.a[30usize + 20usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.015104328098803348,
-        );
-        qp.a[30usize + 20usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3494327718763674,
-        );
-        qp.a[0usize + 21usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.022300551300630765,
-        );
-        qp.a[0usize + 21usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.020189582906399925,
-        );
-        qp.a[0usize + 21usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0177866482979305,
-        );
-        qp.a[0usize + 21usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.33432844377756404,
-        );
-        qp.a[30usize + 21usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.022300551300630765,
-        );
-        qp.a[30usize + 21usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.020189582906399925,
-        );
-        qp.a[30usize + 21usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0177866482979305,
-        );
-        qp.a[30usize + 21usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.33432844377756404,
-        );
-        qp.a[0usize + 22usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0241103258008544,
-        );
-        qp.a[0usize + 22usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.022300551300630765,
-        );
-        qp.a[0usize + 22usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.020189582906399925,
-        );
-        qp.a[0usize + 22usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3165417954796335,
-        );
-        qp.a[30usize + 22usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0241103258008544,
-        );
-        qp.a[30usize + 22usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.022300551300630765,
-        );
-        qp.a[30usize + 22usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.020189582906399925,
-        );
-        qp.a[30usize + 22usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.3165417954796335,
-        );
-        qp.a[0usize + 23usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02561299058090667,
-        );
-        qp.a[0usize + 23usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0241103258008544,
-        );
-        qp.a[0usize + 23usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.022300551300630765,
-        );
-        qp.a[0usize + 23usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.2963522125732336,
-        );
-        qp.a[30usize + 23usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02561299058090667,
-        );
-        qp.a[30usize + 23usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0241103258008544,
-        );
-        qp.a[30usize + 23usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.022300551300630765,
-        );
-        qp.a[30usize + 23usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.2963522125732336,
-        );
-        qp.a[0usize + 24usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.026805869751358888,
-        );
-        qp.a[0usize + 24usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02561299058090667,
-        );
-        qp.a[0usize + 24usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0241103258008544,
-        );
-        qp.a[0usize + 24usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.27405166127260283,
-        );
-        qp.a[30usize + 24usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.026805869751358888,
-        );
-        qp.a[30usize + 24usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02561299058090667,
-        );
-        qp.a[30usize + 24usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.0241103258008544,
-        );
-        qp.a[30usize + 24usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.27405166127260283,
-        );
-        qp.a[0usize + 25usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02768942652910133,
-        );
-        qp.a[0usize + 25usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.026805869751358888,
-        );
-        qp.a[0usize + 25usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02561299058090667,
-        );
-        qp.a[0usize + 25usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.2499413354717484,
-        );
-        qp.a[30usize + 25usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02768942652910133,
-        );
-        qp.a[30usize + 25usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.026805869751358888,
-        );
-        qp.a[30usize + 25usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02561299058090667,
-        );
-        qp.a[30usize + 25usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.2499413354717484,
-        );
-        qp.a[0usize + 26usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.028267135614671608,
-        );
-        qp.a[0usize + 26usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02768942652910133,
-        );
-        qp.a[0usize + 26usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.026805869751358888,
-        );
-        qp.a[0usize + 26usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.22432834489084172,
-        );
-        qp.a[30usize + 26usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.028267135614671608,
-        );
-        qp.a[30usize + 26usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02768942652910133,
-        );
-        qp.a[30usize + 26usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.026805869751358888,
-        );
-        qp.a[30usize + 26usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.22432834489084172,
-        );
-        qp.a[0usize + 27usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.028545331077859313,
-        );
-        qp.a[0usize + 27usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.028267135614671608,
-        );
-        qp.a[0usize + 27usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02768942652910133,
-        );
-        qp.a[0usize + 27usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.19752247513948284,
-        );
-        qp.a[30usize + 27usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.028545331077859313,
-        );
-        qp.a[30usize + 27usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.028267135614671608,
-        );
-        qp.a[30usize + 27usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02768942652910133,
-        );
-        qp.a[30usize + 27usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.19752247513948284,
-        );
-        qp.a[0usize + 28usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02853303220179662,
-        );
-        qp.a[0usize + 28usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.028545331077859313,
-        );
-        qp.a[0usize + 28usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.028267135614671608,
-        );
-        qp.a[0usize + 28usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.1698330486103815,
-        );
-        qp.a[30usize + 28usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02853303220179662,
-        );
-        qp.a[30usize + 28usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.028545331077859313,
-        );
-        qp.a[30usize + 28usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.028267135614671608,
-        );
-        qp.a[30usize + 28usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.1698330486103815,
-        );
-        qp.a[0usize + 29usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.028241749855555744,
-        );
-        qp.a[0usize + 29usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02853303220179662,
-        );
-        qp.a[0usize + 29usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.028545331077859313,
-        );
-        qp.a[0usize + 29usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.1415659129957099,
-        );
-        qp.a[30usize + 29usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.028241749855555744,
-        );
-        qp.a[30usize + 29usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.02853303220179662,
-        );
-        qp.a[30usize + 29usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            -0.028545331077859313,
-        );
-        qp.a[30usize + 29usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.1415659129957099,
-        );
+        qp.h[0][0] = T::constant(0.802037857634591);
+        qp.h[1][0] = T::constant(0.48008281907086053);
+        qp.h[0][1] = T::constant(0.48008281907086053);
+        qp.h[1][1] = T::constant(0.8035336690164191);
+        qp.h[2][0] = T::constant(0.5727509208788999);
+        qp.h[0][2] = T::constant(0.5727509208788999);
+        qp.h[2][1] = T::constant(0.48133270592142413);
+        qp.h[1][2] = T::constant(0.48133270592142413);
+        qp.h[2][2] = T::constant(0.8043385083748305);
+        qp.h[3][0] = T::constant(5.955403928742563);
+        qp.h[0][3] = T::constant(5.955403928742563);
+        qp.h[3][1] = T::constant(6.479903884705138);
+        qp.h[1][3] = T::constant(6.479903884705138);
+        qp.h[3][2] = T::constant(6.859751704701009);
+        qp.h[2][3] = T::constant(6.859751704701009);
+        qp.h[3][3] = T::constant(151.7101884125776);
+        qp.a[0 + 0][0] = T::constant(0.04893153333333333);
+        qp.a[0 + 0][1] = T::constant(0.0);
+        qp.a[0 + 0][2] = T::constant(0.0);
+        qp.a[0 + 0][3] = T::constant(0.0);
+        qp.a[30 + 0][0] = T::constant(0.04893153333333333);
+        qp.a[30 + 0][1] = T::constant(0.0);
+        qp.a[30 + 0][2] = T::constant(0.0);
+        qp.a[30 + 0][3] = T::constant(0.0);
+        qp.a[0 + 1][0] = T::constant(0.0465336487616969);
+        qp.a[0 + 1][1] = T::constant(0.04893153333333333);
+        qp.a[0 + 1][2] = T::constant(0.0);
+        qp.a[0 + 1][3] = T::constant(0.0);
+        qp.a[30 + 1][0] = T::constant(0.0465336487616969);
+        qp.a[30 + 1][1] = T::constant(0.04893153333333333);
+        qp.a[30 + 1][2] = T::constant(0.0);
+        qp.a[30 + 1][3] = T::constant(0.0);
+        qp.a[0 + 2][0] = T::constant(0.04377401419856881);
+        qp.a[0 + 2][1] = T::constant(0.0465336487616969);
+        qp.a[0 + 2][2] = T::constant(0.04893153333333333);
+        qp.a[0 + 2][3] = T::constant(0.0);
+        qp.a[30 + 2][0] = T::constant(0.04377401419856881);
+        qp.a[30 + 2][1] = T::constant(0.0465336487616969);
+        qp.a[30 + 2][2] = T::constant(0.04893153333333333);
+        qp.a[30 + 2][3] = T::constant(0.0);
+        qp.a[0 + 3][0] = T::constant(0.0406938431542533);
+        qp.a[0 + 3][1] = T::constant(0.04377401419856881);
+        qp.a[0 + 3][2] = T::constant(0.0465336487616969);
+        qp.a[0 + 3][3] = T::constant(0.04893153333333333);
+        qp.a[30 + 3][0] = T::constant(0.0406938431542533);
+        qp.a[30 + 3][1] = T::constant(0.04377401419856881);
+        qp.a[30 + 3][2] = T::constant(0.0465336487616969);
+        qp.a[30 + 3][3] = T::constant(0.04893153333333333);
+        qp.a[0 + 4][0] = T::constant(0.03733587262211058);
+        qp.a[0 + 4][1] = T::constant(0.0406938431542533);
+        qp.a[0 + 4][2] = T::constant(0.04377401419856881);
+        qp.a[0 + 4][3] = T::constant(0.09546518209503023);
+        qp.a[30 + 4][0] = T::constant(0.03733587262211058);
+        qp.a[30 + 4][1] = T::constant(0.0406938431542533);
+        qp.a[30 + 4][2] = T::constant(0.04377401419856881);
+        qp.a[30 + 4][3] = T::constant(0.09546518209503023);
+        qp.a[0 + 5][0] = T::constant(0.03374388475625028);
+        qp.a[0 + 5][1] = T::constant(0.03733587262211058);
+        qp.a[0 + 5][2] = T::constant(0.0406938431542533);
+        qp.a[0 + 5][3] = T::constant(0.13923919629359904);
+        qp.a[30 + 5][0] = T::constant(0.03374388475625028);
+        qp.a[30 + 5][1] = T::constant(0.03733587262211058);
+        qp.a[30 + 5][2] = T::constant(0.0406938431542533);
+        qp.a[30 + 5][3] = T::constant(0.13923919629359904);
+        qp.a[0 + 6][0] = T::constant(0.029962237067660862);
+        qp.a[0 + 6][1] = T::constant(0.03374388475625028);
+        qp.a[0 + 6][2] = T::constant(0.03733587262211058);
+        qp.a[0 + 6][3] = T::constant(0.17993303944785233);
+        qp.a[30 + 6][0] = T::constant(0.029962237067660862);
+        qp.a[30 + 6][1] = T::constant(0.03374388475625028);
+        qp.a[30 + 6][2] = T::constant(0.03733587262211058);
+        qp.a[30 + 6][3] = T::constant(0.17993303944785233);
+        qp.a[0 + 7][0] = T::constant(0.026035405406239772);
+        qp.a[0 + 7][1] = T::constant(0.029962237067660862);
+        qp.a[0 + 7][2] = T::constant(0.03374388475625028);
+        qp.a[0 + 7][3] = T::constant(0.2172689120699629);
+        qp.a[30 + 7][0] = T::constant(0.026035405406239772);
+        qp.a[30 + 7][1] = T::constant(0.029962237067660862);
+        qp.a[30 + 7][2] = T::constant(0.03374388475625028);
+        qp.a[30 + 7][3] = T::constant(0.2172689120699629);
+        qp.a[0 + 8][0] = T::constant(0.022007543703629086);
+        qp.a[0 + 8][1] = T::constant(0.026035405406239772);
+        qp.a[0 + 8][2] = T::constant(0.029962237067660862);
+        qp.a[0 + 8][3] = T::constant(0.2510127968262132);
+        qp.a[30 + 8][0] = T::constant(0.022007543703629086);
+        qp.a[30 + 8][1] = T::constant(0.026035405406239772);
+        qp.a[30 + 8][2] = T::constant(0.029962237067660862);
+        qp.a[30 + 8][3] = T::constant(0.2510127968262132);
+        qp.a[0 + 9][0] = T::constant(0.01792206413174054);
+        qp.a[0 + 9][1] = T::constant(0.022007543703629086);
+        qp.a[0 + 9][2] = T::constant(0.026035405406239772);
+        qp.a[0 + 9][3] = T::constant(0.28097503389387407);
+        qp.a[30 + 9][0] = T::constant(0.01792206413174054);
+        qp.a[30 + 9][1] = T::constant(0.022007543703629086);
+        qp.a[30 + 9][2] = T::constant(0.026035405406239772);
+        qp.a[30 + 9][3] = T::constant(0.28097503389387407);
+        qp.a[0 + 10][0] = T::constant(0.013821240988583519);
+        qp.a[0 + 10][1] = T::constant(0.01792206413174054);
+        qp.a[0 + 10][2] = T::constant(0.022007543703629086);
+        qp.a[0 + 10][3] = T::constant(0.30701043930011385);
+        qp.a[30 + 10][0] = T::constant(0.013821240988583519);
+        qp.a[30 + 10][1] = T::constant(0.01792206413174054);
+        qp.a[30 + 10][2] = T::constant(0.022007543703629086);
+        qp.a[30 + 10][3] = T::constant(0.30701043930011385);
+        qp.a[0 + 11][0] = T::constant(0.0097458412607637);
+        qp.a[0 + 11][1] = T::constant(0.013821240988583519);
+        qp.a[0 + 11][2] = T::constant(0.01792206413174054);
+        qp.a[0 + 11][3] = T::constant(0.3290179830037429);
+        qp.a[30 + 11][0] = T::constant(0.0097458412607637);
+        qp.a[30 + 11][1] = T::constant(0.013821240988583519);
+        qp.a[30 + 11][2] = T::constant(0.01792206413174054);
+        qp.a[30 + 11][3] = T::constant(0.3290179830037429);
+        qp.a[0 + 12][0] = T::constant(0.005734784435090292);
+        qp.a[0 + 12][1] = T::constant(0.0097458412607637);
+        qp.a[0 + 12][2] = T::constant(0.013821240988583519);
+        qp.a[0 + 12][3] = T::constant(0.34694004713548343);
+        qp.a[30 + 12][0] = T::constant(0.005734784435090292);
+        qp.a[30 + 12][1] = T::constant(0.0097458412607637);
+        qp.a[30 + 12][2] = T::constant(0.013821240988583519);
+        qp.a[30 + 12][3] = T::constant(0.34694004713548343);
+        qp.a[0 + 13][0] = T::constant(0.0018248337443842436);
+        qp.a[0 + 13][1] = T::constant(0.005734784435090292);
+        qp.a[0 + 13][2] = T::constant(0.0097458412607637);
+        qp.a[0 + 13][3] = T::constant(0.36076128812406694);
+        qp.a[30 + 13][0] = T::constant(0.0018248337443842436);
+        qp.a[30 + 13][1] = T::constant(0.005734784435090292);
+        qp.a[30 + 13][2] = T::constant(0.0097458412607637);
+        qp.a[30 + 13][3] = T::constant(0.36076128812406694);
+        qp.a[0 + 14][0] = T::constant(-0.0019496793609797994);
+        qp.a[0 + 14][1] = T::constant(0.0018248337443842436);
+        qp.a[0 + 14][2] = T::constant(0.005734784435090292);
+        qp.a[0 + 14][3] = T::constant(0.3705071293848306);
+        qp.a[30 + 14][0] = T::constant(-0.0019496793609797994);
+        qp.a[30 + 14][1] = T::constant(0.0018248337443842436);
+        qp.a[30 + 14][2] = T::constant(0.005734784435090292);
+        qp.a[30 + 14][3] = T::constant(0.3705071293848306);
+        qp.a[0 + 15][0] = T::constant(-0.005557096119939996);
+        qp.a[0 + 15][1] = T::constant(-0.0019496793609797994);
+        qp.a[0 + 15][2] = T::constant(0.0018248337443842436);
+        qp.a[0 + 15][3] = T::constant(0.3762419138199209);
+        qp.a[30 + 15][0] = T::constant(-0.005557096119939996);
+        qp.a[30 + 15][1] = T::constant(-0.0019496793609797994);
+        qp.a[30 + 15][2] = T::constant(0.0018248337443842436);
+        qp.a[30 + 15][3] = T::constant(0.3762419138199209);
+        qp.a[0 + 16][0] = T::constant(-0.008968635743996482);
+        qp.a[0 + 16][1] = T::constant(-0.005557096119939996);
+        qp.a[0 + 16][2] = T::constant(-0.0019496793609797994);
+        qp.a[0 + 16][3] = T::constant(0.37806674756430514);
+        qp.a[30 + 16][0] = T::constant(-0.008968635743996482);
+        qp.a[30 + 16][1] = T::constant(-0.005557096119939996);
+        qp.a[30 + 16][2] = T::constant(-0.0019496793609797994);
+        qp.a[30 + 16][3] = T::constant(0.37806674756430514);
+        qp.a[0 + 17][0] = T::constant(-0.012158564463021514);
+        qp.a[0 + 17][1] = T::constant(-0.008968635743996482);
+        qp.a[0 + 17][2] = T::constant(-0.005557096119939996);
+        qp.a[0 + 17][3] = T::constant(0.37611706820332536);
+        qp.a[30 + 17][0] = T::constant(-0.012158564463021514);
+        qp.a[30 + 17][1] = T::constant(-0.008968635743996482);
+        qp.a[30 + 17][2] = T::constant(-0.005557096119939996);
+        qp.a[30 + 17][3] = T::constant(0.37611706820332536);
+        qp.a[0 + 18][0] = T::constant(-0.015104328098803348);
+        qp.a[0 + 18][1] = T::constant(-0.012158564463021514);
+        qp.a[0 + 18][2] = T::constant(-0.008968635743996482);
+        qp.a[0 + 18][3] = T::constant(0.37055997208338537);
+        qp.a[30 + 18][0] = T::constant(-0.015104328098803348);
+        qp.a[30 + 18][1] = T::constant(-0.012158564463021514);
+        qp.a[30 + 18][2] = T::constant(-0.008968635743996482);
+        qp.a[30 + 18][3] = T::constant(0.37055997208338537);
+        qp.a[0 + 19][0] = T::constant(-0.0177866482979305);
+        qp.a[0 + 19][1] = T::constant(-0.015104328098803348);
+        qp.a[0 + 19][2] = T::constant(-0.012158564463021514);
+        qp.a[0 + 19][3] = T::constant(0.3615913363393889);
+        qp.a[30 + 19][0] = T::constant(-0.0177866482979305);
+        qp.a[30 + 19][1] = T::constant(-0.015104328098803348);
+        qp.a[30 + 19][2] = T::constant(-0.012158564463021514);
+        qp.a[30 + 19][3] = T::constant(0.3615913363393889);
+        qp.a[0 + 20][0] = T::constant(-0.020189582906399925);
+        qp.a[0 + 20][1] = T::constant(-0.0177866482979305);
+        qp.a[0 + 20][2] = T::constant(-0.015104328098803348);
+        qp.a[0 + 20][3] = T::constant(0.3494327718763674);
+        qp.a[30 + 20][0] = T::constant(-0.020189582906399925);
+        qp.a[30 + 20][1] = T::constant(-0.0177866482979305);
+        qp.a[30 + 20][2] = T::constant(-0.015104328098803348);
+        qp.a[30 + 20][3] = T::constant(0.3494327718763674);
+        qp.a[0 + 21][0] = T::constant(-0.022300551300630765);
+        qp.a[0 + 21][1] = T::constant(-0.020189582906399925);
+        qp.a[0 + 21][2] = T::constant(-0.0177866482979305);
+        qp.a[0 + 21][3] = T::constant(0.33432844377756404);
+        qp.a[30 + 21][0] = T::constant(-0.022300551300630765);
+        qp.a[30 + 21][1] = T::constant(-0.020189582906399925);
+        qp.a[30 + 21][2] = T::constant(-0.0177866482979305);
+        qp.a[30 + 21][3] = T::constant(0.33432844377756404);
+        qp.a[0 + 22][0] = T::constant(-0.0241103258008544);
+        qp.a[0 + 22][1] = T::constant(-0.022300551300630765);
+        qp.a[0 + 22][2] = T::constant(-0.020189582906399925);
+        qp.a[0 + 22][3] = T::constant(0.3165417954796335);
+        qp.a[30 + 22][0] = T::constant(-0.0241103258008544);
+        qp.a[30 + 22][1] = T::constant(-0.022300551300630765);
+        qp.a[30 + 22][2] = T::constant(-0.020189582906399925);
+        qp.a[30 + 22][3] = T::constant(0.3165417954796335);
+        qp.a[0 + 23][0] = T::constant(-0.02561299058090667);
+        qp.a[0 + 23][1] = T::constant(-0.0241103258008544);
+        qp.a[0 + 23][2] = T::constant(-0.022300551300630765);
+        qp.a[0 + 23][3] = T::constant(0.2963522125732336);
+        qp.a[30 + 23][0] = T::constant(-0.02561299058090667);
+        qp.a[30 + 23][1] = T::constant(-0.0241103258008544);
+        qp.a[30 + 23][2] = T::constant(-0.022300551300630765);
+        qp.a[30 + 23][3] = T::constant(0.2963522125732336);
+        qp.a[0 + 24][0] = T::constant(-0.026805869751358888);
+        qp.a[0 + 24][1] = T::constant(-0.02561299058090667);
+        qp.a[0 + 24][2] = T::constant(-0.0241103258008544);
+        qp.a[0 + 24][3] = T::constant(0.27405166127260283);
+        qp.a[30 + 24][0] = T::constant(-0.026805869751358888);
+        qp.a[30 + 24][1] = T::constant(-0.02561299058090667);
+        qp.a[30 + 24][2] = T::constant(-0.0241103258008544);
+        qp.a[30 + 24][3] = T::constant(0.27405166127260283);
+        qp.a[0 + 25][0] = T::constant(-0.02768942652910133);
+        qp.a[0 + 25][1] = T::constant(-0.026805869751358888);
+        qp.a[0 + 25][2] = T::constant(-0.02561299058090667);
+        qp.a[0 + 25][3] = T::constant(0.2499413354717484);
+        qp.a[30 + 25][0] = T::constant(-0.02768942652910133);
+        qp.a[30 + 25][1] = T::constant(-0.026805869751358888);
+        qp.a[30 + 25][2] = T::constant(-0.02561299058090667);
+        qp.a[30 + 25][3] = T::constant(0.2499413354717484);
+        qp.a[0 + 26][0] = T::constant(-0.028267135614671608);
+        qp.a[0 + 26][1] = T::constant(-0.02768942652910133);
+        qp.a[0 + 26][2] = T::constant(-0.026805869751358888);
+        qp.a[0 + 26][3] = T::constant(0.22432834489084172);
+        qp.a[30 + 26][0] = T::constant(-0.028267135614671608);
+        qp.a[30 + 26][1] = T::constant(-0.02768942652910133);
+        qp.a[30 + 26][2] = T::constant(-0.026805869751358888);
+        qp.a[30 + 26][3] = T::constant(0.22432834489084172);
+        qp.a[0 + 27][0] = T::constant(-0.028545331077859313);
+        qp.a[0 + 27][1] = T::constant(-0.028267135614671608);
+        qp.a[0 + 27][2] = T::constant(-0.02768942652910133);
+        qp.a[0 + 27][3] = T::constant(0.19752247513948284);
+        qp.a[30 + 27][0] = T::constant(-0.028545331077859313);
+        qp.a[30 + 27][1] = T::constant(-0.028267135614671608);
+        qp.a[30 + 27][2] = T::constant(-0.02768942652910133);
+        qp.a[30 + 27][3] = T::constant(0.19752247513948284);
+        qp.a[0 + 28][0] = T::constant(-0.02853303220179662);
+        qp.a[0 + 28][1] = T::constant(-0.028545331077859313);
+        qp.a[0 + 28][2] = T::constant(-0.028267135614671608);
+        qp.a[0 + 28][3] = T::constant(0.1698330486103815);
+        qp.a[30 + 28][0] = T::constant(-0.02853303220179662);
+        qp.a[30 + 28][1] = T::constant(-0.028545331077859313);
+        qp.a[30 + 28][2] = T::constant(-0.028267135614671608);
+        qp.a[30 + 28][3] = T::constant(0.1698330486103815);
+        qp.a[0 + 29][0] = T::constant(-0.028241749855555744);
+        qp.a[0 + 29][1] = T::constant(-0.02853303220179662);
+        qp.a[0 + 29][2] = T::constant(-0.028545331077859313);
+        qp.a[0 + 29][3] = T::constant(0.1415659129957099);
+        qp.a[30 + 29][0] = T::constant(-0.028241749855555744);
+        qp.a[30 + 29][1] = T::constant(-0.02853303220179662);
+        qp.a[30 + 29][2] = T::constant(-0.028545331077859313);
+        qp.a[30 + 29][3] = T::constant(0.1415659129957099);
         for k in 0..30usize {
             let (v, r) = (4usize + 0usize + k, 0usize + k);
-            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(4.0);
-            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(200.0);
+            qp.h[v][v] = T::constant(4.0);
+            qp.g[v] = T::constant(200.0);
             qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
+            qp.a[r][v] = T::constant(1.0);
         }
         for k in 0..30usize {
             let (v, r) = (4usize + 30usize + k, 30usize + k);
-            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(4.0);
-            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(200.0);
+            qp.h[v][v] = T::constant(4.0);
+            qp.g[v] = T::constant(200.0);
             qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(-1.0);
+            qp.a[r][v] = T::constant(-1.0);
         }
     }
     fn check(
@@ -1203,24 +676,20 @@ for MassSpringDamperKernels<T> {
             finite_model = finite_model & finite(&next) & finite(&obs)
                 & finite(&obs_jac);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(50.0) * e * e;
-            let v = <T as ::mpc_runtime::Scalar>::constant(-0.8) - obs[1usize];
+            cost += T::constant(50.0) * e * e;
+            let v = T::constant(-0.8) - obs[1usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(200.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(2.0) * v * v;
+                cost += T::constant(200.0) * v + T::constant(2.0) * v * v;
             }
-            let v = obs[1usize] - <T as ::mpc_runtime::Scalar>::constant(0.8);
+            let v = obs[1usize] - T::constant(0.8);
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(200.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(2.0) * v * v;
+                cost += T::constant(200.0) * v + T::constant(2.0) * v * v;
             }
             if k == 29usize {
                 let e = obs[0usize] - reference.track[k][0usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
+                cost += T::constant(100.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+                cost += T::constant(10.0) * e * e;
             }
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
@@ -1230,9 +699,7 @@ for MassSpringDamperKernels<T> {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+            cost += T::constant(0.01) * e * e + T::constant(0.05) * d * d;
         }
         if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -1249,926 +716,351 @@ for MassSpringDamperKernels<T> {
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         {
-            let c0: T = moves[0usize][0usize];
-            let c1: T = moves[1usize][0usize];
-            let c2: T = moves[2usize][0usize];
-            let c3: T = moves[3usize][0usize];
-            let c4: T = uref[0usize];
-            let c5: T = uprev[0usize];
-            let c9: T = c4 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
-            let c11: T = c5 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c12: T = c9 + c11;
-            let c14: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.22000000000000003);
-            let c15: T = c12 + c14;
-            let c16: T = c1 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c17: T = c15 + c16;
-            let c18: T = c0 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c19: T = c9 + c18;
-            let c20: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.22000000000000003);
-            let c21: T = c19 + c20;
-            let c22: T = c2 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c23: T = c21 + c22;
-            let c24: T = c9 + c16;
-            let c25: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.22000000000000003);
-            let c26: T = c24 + c25;
-            let c27: T = c3 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c28: T = c26 + c27;
-            let c29: T = c9 + c22;
-            let c30: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.12000000000000001);
-            let c31: T = c29 + c30;
-            let c38: T = self.obs[0usize][0usize];
-            let c39: T = self.obs[0usize][1usize];
-            let c40: T = reference.track[0usize][0usize];
-            let c44: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.04893153333333333);
-            let c45: T = c39 - c44;
-            let c46: T = c38 - c40;
-            let c49: T = c46
-                * <T as ::mpc_runtime::Scalar>::constant(0.12324583333333332);
-            let c50: T = c17 + c49;
-            let c53: T = self.obs[1usize][0usize];
-            let c54: T = self.obs[1usize][1usize];
-            let c55: T = reference.track[1usize][0usize];
-            let c67: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.0465336487616969);
-            let c68: T = c54 - c67;
-            let c69: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.04893153333333333);
-            let c70: T = c68 - c69;
-            let c71: T = c53 - c55;
-            let c73: T = c71
-                * <T as ::mpc_runtime::Scalar>::constant(0.3620677473510833);
-            let c74: T = c50 + c73;
-            let c77: T = <T as ::mpc_runtime::Scalar>::constant(0.12324583333333332)
-                * c71;
-            let c78: T = c23 + c77;
-            let c81: T = self.obs[2usize][0usize];
-            let c82: T = self.obs[2usize][1usize];
-            let c83: T = reference.track[2usize][0usize];
-            let c97: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.04377401419856881);
-            let c98: T = c82 - c97;
-            let c99: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.0465336487616969);
-            let c100: T = c98 - c99;
-            let c101: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.04893153333333333);
-            let c102: T = c100 - c101;
-            let c103: T = c81 - c83;
-            let c105: T = c103
-                * <T as ::mpc_runtime::Scalar>::constant(0.5879790922517267);
-            let c106: T = c74 + c105;
-            let c109: T = <T as ::mpc_runtime::Scalar>::constant(0.3620677473510833)
-                * c103;
-            let c110: T = c78 + c109;
-            let c113: T = <T as ::mpc_runtime::Scalar>::constant(0.12324583333333332)
-                * c103;
-            let c114: T = c28 + c113;
-            let c116: T = self.obs[3usize][0usize];
-            let c117: T = self.obs[3usize][1usize];
-            let c118: T = reference.track[3usize][0usize];
-            let c134: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.0406938431542533);
-            let c135: T = c117 - c134;
-            let c136: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.04377401419856881);
-            let c137: T = c135 - c136;
-            let c138: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.0465336487616969);
-            let c139: T = c137 - c138;
-            let c140: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.04893153333333333);
-            let c141: T = c139 - c140;
-            let c142: T = c116 - c118;
-            let c144: T = c142
-                * <T as ::mpc_runtime::Scalar>::constant(0.7992734168125487);
-            let c145: T = c106 + c144;
-            let c148: T = <T as ::mpc_runtime::Scalar>::constant(0.5879790922517267)
-                * c142;
-            let c149: T = c110 + c148;
-            let c152: T = <T as ::mpc_runtime::Scalar>::constant(0.3620677473510833)
-                * c142;
-            let c153: T = c114 + c152;
-            let c156: T = <T as ::mpc_runtime::Scalar>::constant(0.12324583333333332)
-                * c142;
-            let c157: T = c31 + c156;
-            let c160: T = self.obs[4usize][0usize];
-            let c161: T = self.obs[4usize][1usize];
-            let c162: T = reference.track[4usize][0usize];
-            let c180: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.03733587262211058);
-            let c181: T = c161 - c180;
-            let c182: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.0406938431542533);
-            let c183: T = c181 - c182;
-            let c184: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.04377401419856881);
-            let c185: T = c183 - c184;
-            let c186: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.09546518209503023);
-            let c187: T = c185 - c186;
-            let c188: T = c160 - c162;
-            let c190: T = c188
-                * <T as ::mpc_runtime::Scalar>::constant(0.9944543463562775);
-            let c191: T = c145 + c190;
-            let c194: T = <T as ::mpc_runtime::Scalar>::constant(0.7992734168125487)
-                * c188;
-            let c195: T = c149 + c194;
-            let c198: T = <T as ::mpc_runtime::Scalar>::constant(0.5879790922517267)
-                * c188;
-            let c199: T = c153 + c198;
-            let c203: T = c188
-                * <T as ::mpc_runtime::Scalar>::constant(0.4853135806844166);
-            let c204: T = c157 + c203;
-            let c213: T = self.obs[5usize][0usize];
-            let c214: T = self.obs[5usize][1usize];
-            let c215: T = reference.track[5usize][0usize];
-            let c239: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.03374388475625028);
-            let c240: T = c214 - c239;
-            let c241: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.03733587262211058);
-            let c242: T = c240 - c241;
-            let c243: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.0406938431542533);
-            let c244: T = c242 - c243;
-            let c245: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.13923919629359904);
-            let c246: T = c244 - c245;
-            let c247: T = c213 - c215;
-            let c249: T = c247
-                * <T as ::mpc_runtime::Scalar>::constant(1.172242001744921);
-            let c250: T = c191 + c249;
-            let c253: T = <T as ::mpc_runtime::Scalar>::constant(0.9944543463562775)
-                * c247;
-            let c254: T = c195 + c253;
-            let c257: T = <T as ::mpc_runtime::Scalar>::constant(0.7992734168125487)
-                * c247;
-            let c258: T = c199 + c257;
-            let c262: T = c247
-                * <T as ::mpc_runtime::Scalar>::constant(1.0732926729361434);
-            let c263: T = c204 + c262;
-            let c272: T = self.obs[6usize][0usize];
-            let c273: T = self.obs[6usize][1usize];
-            let c274: T = reference.track[6usize][0usize];
-            let c298: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.029962237067660862);
-            let c299: T = c273 - c298;
-            let c300: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.03374388475625028);
-            let c301: T = c299 - c300;
-            let c302: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.03733587262211058);
-            let c303: T = c301 - c302;
-            let c304: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.17993303944785233);
-            let c305: T = c303 - c304;
-            let c306: T = c272 - c274;
-            let c308: T = c306
-                * <T as ::mpc_runtime::Scalar>::constant(1.3315770462246475);
-            let c309: T = c250 + c308;
-            let c312: T = <T as ::mpc_runtime::Scalar>::constant(1.172242001744921)
-                * c306;
-            let c313: T = c254 + c312;
-            let c316: T = <T as ::mpc_runtime::Scalar>::constant(0.9944543463562775)
-                * c306;
-            let c317: T = c258 + c316;
-            let c321: T = c306
-                * <T as ::mpc_runtime::Scalar>::constant(1.872566089748692);
-            let c322: T = c263 + c321;
-            let c331: T = self.obs[7usize][0usize];
-            let c332: T = self.obs[7usize][1usize];
-            let c333: T = reference.track[7usize][0usize];
-            let c357: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.026035405406239772);
-            let c358: T = c332 - c357;
-            let c359: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.029962237067660862);
-            let c360: T = c358 - c359;
-            let c361: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.03374388475625028);
-            let c362: T = c360 - c361;
-            let c363: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.2172689120699629);
-            let c364: T = c362 - c363;
-            let c365: T = c331 - c333;
-            let c367: T = c365
-                * <T as ::mpc_runtime::Scalar>::constant(1.471622413498016);
-            let c368: T = c309 + c367;
-            let c371: T = <T as ::mpc_runtime::Scalar>::constant(1.3315770462246475)
-                * c365;
-            let c372: T = c313 + c371;
-            let c375: T = <T as ::mpc_runtime::Scalar>::constant(1.172242001744921)
-                * c365;
-            let c376: T = c317 + c375;
-            let c380: T = c365
-                * <T as ::mpc_runtime::Scalar>::constant(2.8670204361049696);
-            let c381: T = c322 + c380;
-            let c390: T = self.obs[8usize][0usize];
-            let c391: T = self.obs[8usize][1usize];
-            let c392: T = reference.track[8usize][0usize];
-            let c416: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.022007543703629086);
-            let c417: T = c391 - c416;
-            let c418: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.026035405406239772);
-            let c419: T = c417 - c418;
-            let c420: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.029962237067660862);
-            let c421: T = c419 - c420;
-            let c422: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.2510127968262132);
-            let c423: T = c421 - c422;
-            let c424: T = c390 - c392;
-            let c426: T = c424 * <T as ::mpc_runtime::Scalar>::constant(1.5917627910181);
-            let c427: T = c368 + c426;
-            let c430: T = <T as ::mpc_runtime::Scalar>::constant(1.471622413498016)
-                * c424;
-            let c431: T = c372 + c430;
-            let c434: T = <T as ::mpc_runtime::Scalar>::constant(1.3315770462246475)
-                * c424;
-            let c435: T = c376 + c434;
-            let c439: T = c424
-                * <T as ::mpc_runtime::Scalar>::constant(4.0392624378498905);
-            let c440: T = c381 + c439;
-            let c449: T = self.obs[9usize][0usize];
-            let c450: T = self.obs[9usize][1usize];
-            let c451: T = reference.track[9usize][0usize];
-            let c475: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.01792206413174054);
-            let c476: T = c450 - c475;
-            let c477: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.022007543703629086);
-            let c478: T = c476 - c477;
-            let c479: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.026035405406239772);
-            let c480: T = c478 - c479;
-            let c481: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.28097503389387407);
-            let c482: T = c480 - c481;
-            let c483: T = c449 - c451;
-            let c485: T = c483
-                * <T as ::mpc_runtime::Scalar>::constant(1.6916019515840712);
-            let c486: T = c427 + c485;
-            let c489: T = <T as ::mpc_runtime::Scalar>::constant(1.5917627910181) * c483;
-            let c490: T = c431 + c489;
-            let c493: T = <T as ::mpc_runtime::Scalar>::constant(1.471622413498016)
-                * c483;
-            let c494: T = c435 + c493;
-            let c498: T = c483
-                * <T as ::mpc_runtime::Scalar>::constant(5.370839484074538);
-            let c499: T = c440 + c498;
-            let c508: T = self.obs[10usize][0usize];
-            let c509: T = self.obs[10usize][1usize];
-            let c510: T = reference.track[10usize][0usize];
-            let c534: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.013821240988583519);
-            let c535: T = c509 - c534;
-            let c536: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.01792206413174054);
-            let c537: T = c535 - c536;
-            let c538: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.022007543703629086);
-            let c539: T = c537 - c538;
-            let c540: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.30701043930011385);
-            let c541: T = c539 - c540;
-            let c542: T = c508 - c510;
-            let c544: T = c542
-                * <T as ::mpc_runtime::Scalar>::constant(1.7709580437428603);
-            let c545: T = c486 + c544;
-            let c548: T = <T as ::mpc_runtime::Scalar>::constant(1.6916019515840712)
-                * c542;
-            let c549: T = c490 + c548;
-            let c552: T = <T as ::mpc_runtime::Scalar>::constant(1.5917627910181) * c542;
-            let c553: T = c494 + c552;
-            let c557: T = c542
-                * <T as ::mpc_runtime::Scalar>::constant(6.842461897572555);
-            let c558: T = c499 + c557;
-            let c567: T = self.obs[11usize][0usize];
-            let c568: T = self.obs[11usize][1usize];
-            let c569: T = reference.track[11usize][0usize];
-            let c593: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.0097458412607637);
-            let c594: T = c568 - c593;
-            let c595: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.013821240988583519);
-            let c596: T = c594 - c595;
-            let c597: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.01792206413174054);
-            let c598: T = c596 - c597;
-            let c599: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.3290179830037429);
-            let c600: T = c598 - c599;
-            let c601: T = c567 - c569;
-            let c603: T = c601
-                * <T as ::mpc_runtime::Scalar>::constant(1.8298569671609726);
-            let c604: T = c545 + c603;
-            let c607: T = <T as ::mpc_runtime::Scalar>::constant(1.7709580437428603)
-                * c601;
-            let c608: T = c549 + c607;
-            let c611: T = <T as ::mpc_runtime::Scalar>::constant(1.6916019515840712)
-                * c601;
-            let c612: T = c553 + c611;
-            let c616: T = c601
-                * <T as ::mpc_runtime::Scalar>::constant(8.434224688590655);
-            let c617: T = c558 + c616;
-            let c626: T = self.obs[12usize][0usize];
-            let c627: T = self.obs[12usize][1usize];
-            let c628: T = reference.track[12usize][0usize];
-            let c652: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.005734784435090292);
-            let c653: T = c627 - c652;
-            let c654: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.0097458412607637);
-            let c655: T = c653 - c654;
-            let c656: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.013821240988583519);
-            let c657: T = c655 - c656;
-            let c658: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.34694004713548343);
-            let c659: T = c657 - c658;
-            let c660: T = c626 - c628;
-            let c662: T = c660
-                * <T as ::mpc_runtime::Scalar>::constant(1.8685239729402738);
-            let c663: T = c604 + c662;
-            let c666: T = <T as ::mpc_runtime::Scalar>::constant(1.8298569671609726)
-                * c660;
-            let c667: T = c608 + c666;
-            let c670: T = <T as ::mpc_runtime::Scalar>::constant(1.7709580437428603)
-                * c660;
-            let c671: T = c612 + c670;
-            let c675: T = c660
-                * <T as ::mpc_runtime::Scalar>::constant(10.125826640174726);
-            let c676: T = c617 + c675;
-            let c685: T = self.obs[13usize][0usize];
-            let c686: T = self.obs[13usize][1usize];
-            let c687: T = reference.track[13usize][0usize];
-            let c711: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.0018248337443842436);
-            let c712: T = c686 - c711;
-            let c713: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.005734784435090292);
-            let c714: T = c712 - c713;
-            let c715: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.0097458412607637);
-            let c716: T = c714 - c715;
-            let c717: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.36076128812406694);
-            let c718: T = c716 - c717;
-            let c719: T = c685 - c687;
-            let c721: T = c719
-                * <T as ::mpc_runtime::Scalar>::constant(1.8873736407488506);
-            let c722: T = c663 + c721;
-            let c725: T = <T as ::mpc_runtime::Scalar>::constant(1.8685239729402738)
-                * c719;
-            let c726: T = c667 + c725;
-            let c729: T = <T as ::mpc_runtime::Scalar>::constant(1.8298569671609726)
-                * c719;
-            let c730: T = c671 + c729;
-            let c734: T = c719
-                * <T as ::mpc_runtime::Scalar>::constant(11.896784683917588);
-            let c735: T = c676 + c734;
-            let c744: T = self.obs[14usize][0usize];
-            let c745: T = self.obs[14usize][1usize];
-            let c746: T = reference.track[14usize][0usize];
-            let c770: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.0019496793609797994);
-            let c771: T = c745 - c770;
-            let c772: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.0018248337443842436);
-            let c773: T = c771 - c772;
-            let c774: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.005734784435090292);
-            let c775: T = c773 - c774;
-            let c776: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.3705071293848306);
-            let c777: T = c775 - c776;
-            let c778: T = c744 - c746;
-            let c780: T = c778
-                * <T as ::mpc_runtime::Scalar>::constant(1.886998394581345);
-            let c781: T = c722 + c780;
-            let c784: T = <T as ::mpc_runtime::Scalar>::constant(1.8873736407488506)
-                * c778;
-            let c785: T = c726 + c784;
-            let c788: T = <T as ::mpc_runtime::Scalar>::constant(1.8685239729402738)
-                * c778;
-            let c789: T = c730 + c788;
-            let c793: T = c778
-                * <T as ::mpc_runtime::Scalar>::constant(13.726641651078559);
-            let c794: T = c735 + c793;
-            let c803: T = self.obs[15usize][0usize];
-            let c804: T = self.obs[15usize][1usize];
-            let c805: T = reference.track[15usize][0usize];
-            let c829: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.005557096119939996);
-            let c830: T = c804 - c829;
-            let c831: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.0019496793609797994);
-            let c832: T = c830 - c831;
-            let c833: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.0018248337443842436);
-            let c834: T = c832 - c833;
-            let c835: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.3762419138199209);
-            let c836: T = c834 - c835;
-            let c837: T = c803 - c805;
-            let c839: T = c837
-                * <T as ::mpc_runtime::Scalar>::constant(1.8681557269316824);
-            let c840: T = c781 + c839;
-            let c843: T = <T as ::mpc_runtime::Scalar>::constant(1.886998394581345)
-                * c837;
-            let c844: T = c785 + c843;
-            let c847: T = <T as ::mpc_runtime::Scalar>::constant(1.8873736407488506)
-                * c837;
-            let c848: T = c789 + c847;
-            let c852: T = c837
-                * <T as ::mpc_runtime::Scalar>::constant(15.595165624018831);
-            let c853: T = c794 + c852;
-            let c862: T = self.obs[16usize][0usize];
-            let c863: T = self.obs[16usize][1usize];
-            let c864: T = reference.track[16usize][0usize];
-            let c888: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.008968635743996482);
-            let c889: T = c863 - c888;
-            let c890: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.005557096119939996);
-            let c891: T = c889 - c890;
-            let c892: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(-0.0019496793609797994);
-            let c893: T = c891 - c892;
-            let c894: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.37806674756430514);
-            let c895: T = c893 - c894;
-            let c896: T = c862 - c864;
-            let c898: T = c896
-                * <T as ::mpc_runtime::Scalar>::constant(1.8317543071542586);
-            let c899: T = c840 + c898;
-            let c902: T = <T as ::mpc_runtime::Scalar>::constant(1.8681557269316824)
-                * c896;
-            let c903: T = c844 + c902;
-            let c906: T = <T as ::mpc_runtime::Scalar>::constant(1.886998394581345)
-                * c896;
-            let c907: T = c848 + c906;
-            let c911: T = c896
-                * <T as ::mpc_runtime::Scalar>::constant(17.48253926476768);
-            let c912: T = c853 + c911;
-            let c921: T = self.obs[17usize][0usize];
-            let c922: T = self.obs[17usize][1usize];
-            let c923: T = reference.track[17usize][0usize];
-            let c947: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.012158564463021514);
-            let c948: T = c922 - c947;
-            let c949: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.008968635743996482);
-            let c950: T = c948 - c949;
-            let c951: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(-0.005557096119939996);
-            let c952: T = c950 - c951;
-            let c953: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.37611706820332536);
-            let c954: T = c952 - c953;
-            let c955: T = c921 - c923;
-            let c957: T = c955
-                * <T as ::mpc_runtime::Scalar>::constant(1.7788391538261838);
-            let c958: T = c899 + c957;
-            let c961: T = <T as ::mpc_runtime::Scalar>::constant(1.8317543071542586)
-                * c955;
-            let c962: T = c903 + c961;
-            let c965: T = <T as ::mpc_runtime::Scalar>::constant(1.8681557269316824)
-                * c955;
-            let c966: T = c907 + c965;
-            let c970: T = c955
-                * <T as ::mpc_runtime::Scalar>::constant(19.369537659349024);
-            let c971: T = c912 + c970;
-            let c980: T = self.obs[18usize][0usize];
-            let c981: T = self.obs[18usize][1usize];
-            let c982: T = reference.track[18usize][0usize];
-            let c1006: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.015104328098803348);
-            let c1007: T = c981 - c1006;
-            let c1008: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.012158564463021514);
-            let c1009: T = c1007 - c1008;
-            let c1010: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(-0.008968635743996482);
-            let c1011: T = c1009 - c1010;
-            let c1012: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.37055997208338537);
-            let c1013: T = c1011 - c1012;
-            let c1014: T = c980 - c982;
-            let c1016: T = c1014
-                * <T as ::mpc_runtime::Scalar>::constant(1.710576053040231);
-            let c1017: T = c958 + c1016;
-            let c1020: T = <T as ::mpc_runtime::Scalar>::constant(1.7788391538261838)
-                * c1014;
-            let c1021: T = c962 + c1020;
-            let c1024: T = <T as ::mpc_runtime::Scalar>::constant(1.8317543071542586)
-                * c1014;
-            let c1025: T = c966 + c1024;
-            let c1029: T = c1014
-                * <T as ::mpc_runtime::Scalar>::constant(21.237693386280707);
-            let c1030: T = c971 + c1029;
-            let c1039: T = self.obs[19usize][0usize];
-            let c1040: T = self.obs[19usize][1usize];
-            let c1041: T = reference.track[19usize][0usize];
-            let c1065: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.0177866482979305);
-            let c1066: T = c1040 - c1065;
-            let c1067: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.015104328098803348);
-            let c1068: T = c1066 - c1067;
-            let c1069: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(-0.012158564463021514);
-            let c1070: T = c1068 - c1069;
-            let c1071: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.3615913363393889);
-            let c1072: T = c1070 - c1071;
-            let c1073: T = c1039 - c1041;
-            let c1075: T = c1073
-                * <T as ::mpc_runtime::Scalar>::constant(1.6282354048103318);
-            let c1076: T = c1017 + c1075;
-            let c1079: T = <T as ::mpc_runtime::Scalar>::constant(1.710576053040231)
-                * c1073;
-            let c1080: T = c1021 + c1079;
-            let c1083: T = <T as ::mpc_runtime::Scalar>::constant(1.7788391538261838)
-                * c1073;
-            let c1084: T = c1025 + c1083;
-            let c1088: T = c1073
-                * <T as ::mpc_runtime::Scalar>::constant(23.069447693434967);
-            let c1089: T = c1030 + c1088;
-            let c1098: T = self.obs[20usize][0usize];
-            let c1099: T = self.obs[20usize][1usize];
-            let c1100: T = reference.track[20usize][0usize];
-            let c1124: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.020189582906399925);
-            let c1125: T = c1099 - c1124;
-            let c1126: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.0177866482979305);
-            let c1127: T = c1125 - c1126;
-            let c1128: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(-0.015104328098803348);
-            let c1129: T = c1127 - c1128;
-            let c1130: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.3494327718763674);
-            let c1131: T = c1129 - c1130;
-            let c1132: T = c1098 - c1100;
-            let c1134: T = c1132
-                * <T as ::mpc_runtime::Scalar>::constant(1.5331756782293382);
-            let c1135: T = c1076 + c1134;
-            let c1138: T = <T as ::mpc_runtime::Scalar>::constant(1.6282354048103318)
-                * c1132;
-            let c1139: T = c1080 + c1138;
-            let c1142: T = <T as ::mpc_runtime::Scalar>::constant(1.710576053040231)
-                * c1132;
-            let c1143: T = c1084 + c1142;
-            let c1147: T = c1132
-                * <T as ::mpc_runtime::Scalar>::constant(24.848286847261146);
-            let c1148: T = c1089 + c1147;
-            let c1157: T = self.obs[21usize][0usize];
-            let c1158: T = self.obs[21usize][1usize];
-            let c1159: T = reference.track[21usize][0usize];
-            let c1183: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.022300551300630765);
-            let c1184: T = c1158 - c1183;
-            let c1185: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.020189582906399925);
-            let c1186: T = c1184 - c1185;
-            let c1187: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(-0.0177866482979305);
-            let c1188: T = c1186 - c1187;
-            let c1189: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.33432844377756404);
-            let c1190: T = c1188 - c1189;
-            let c1191: T = c1157 - c1159;
-            let c1193: T = c1191
-                * <T as ::mpc_runtime::Scalar>::constant(1.426826652767887);
-            let c1194: T = c1135 + c1193;
-            let c1197: T = <T as ::mpc_runtime::Scalar>::constant(1.5331756782293382)
-                * c1191;
-            let c1198: T = c1139 + c1197;
-            let c1201: T = <T as ::mpc_runtime::Scalar>::constant(1.6282354048103318)
-                * c1191;
-            let c1202: T = c1143 + c1201;
-            let c1206: T = c1191
-                * <T as ::mpc_runtime::Scalar>::constant(26.558862900301385);
-            let c1207: T = c1148 + c1206;
-            let c1216: T = self.obs[22usize][0usize];
-            let c1217: T = self.obs[22usize][1usize];
-            let c1218: T = reference.track[22usize][0usize];
-            let c1242: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.0241103258008544);
-            let c1243: T = c1217 - c1242;
-            let c1244: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.022300551300630765);
-            let c1245: T = c1243 - c1244;
-            let c1246: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(-0.020189582906399925);
-            let c1247: T = c1245 - c1246;
-            let c1248: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.3165417954796335);
-            let c1249: T = c1247 - c1248;
-            let c1250: T = c1216 - c1218;
-            let c1252: T = c1250
-                * <T as ::mpc_runtime::Scalar>::constant(1.310672618242331);
-            let c1253: T = c1194 + c1252;
-            let c1256: T = <T as ::mpc_runtime::Scalar>::constant(1.426826652767887)
-                * c1250;
-            let c1257: T = c1198 + c1256;
-            let c1260: T = <T as ::mpc_runtime::Scalar>::constant(1.5331756782293382)
-                * c1250;
-            let c1261: T = c1202 + c1260;
-            let c1265: T = c1250
-                * <T as ::mpc_runtime::Scalar>::constant(28.187098305111718);
-            let c1266: T = c1207 + c1265;
-            let c1275: T = self.obs[23usize][0usize];
-            let c1276: T = self.obs[23usize][1usize];
-            let c1277: T = reference.track[23usize][0usize];
-            let c1301: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.02561299058090667);
-            let c1302: T = c1276 - c1301;
-            let c1303: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.0241103258008544);
-            let c1304: T = c1302 - c1303;
-            let c1305: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(-0.022300551300630765);
-            let c1306: T = c1304 - c1305;
-            let c1307: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.2963522125732336);
-            let c1308: T = c1306 - c1307;
-            let c1309: T = c1275 - c1277;
-            let c1311: T = c1309
-                * <T as ::mpc_runtime::Scalar>::constant(1.1862356996196293);
-            let c1312: T = c1253 + c1311;
-            let c1315: T = <T as ::mpc_runtime::Scalar>::constant(1.310672618242331)
-                * c1309;
-            let c1316: T = c1257 + c1315;
-            let c1319: T = <T as ::mpc_runtime::Scalar>::constant(1.426826652767887)
-                * c1309;
-            let c1320: T = c1261 + c1319;
-            let c1324: T = c1309
-                * <T as ::mpc_runtime::Scalar>::constant(29.720273983341055);
-            let c1325: T = c1266 + c1324;
-            let c1334: T = self.obs[24usize][0usize];
-            let c1335: T = self.obs[24usize][1usize];
-            let c1336: T = reference.track[24usize][0usize];
-            let c1360: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.026805869751358888);
-            let c1361: T = c1335 - c1360;
-            let c1362: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.02561299058090667);
-            let c1363: T = c1361 - c1362;
-            let c1364: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(-0.0241103258008544);
-            let c1365: T = c1363 - c1364;
-            let c1366: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.27405166127260283);
-            let c1367: T = c1365 - c1366;
-            let c1368: T = c1334 - c1336;
-            let c1370: T = c1368
-                * <T as ::mpc_runtime::Scalar>::constant(1.0550594650888556);
-            let c1371: T = c1312 + c1370;
-            let c1374: T = <T as ::mpc_runtime::Scalar>::constant(1.1862356996196293)
-                * c1368;
-            let c1375: T = c1316 + c1374;
-            let c1378: T = <T as ::mpc_runtime::Scalar>::constant(1.310672618242331)
-                * c1368;
-            let c1379: T = c1320 + c1378;
-            let c1383: T = c1368
-                * <T as ::mpc_runtime::Scalar>::constant(31.14710063610894);
-            let c1384: T = c1325 + c1383;
-            let c1393: T = self.obs[25usize][0usize];
-            let c1394: T = self.obs[25usize][1usize];
-            let c1395: T = reference.track[25usize][0usize];
-            let c1419: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.02768942652910133);
-            let c1420: T = c1394 - c1419;
-            let c1421: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.026805869751358888);
-            let c1422: T = c1420 - c1421;
-            let c1423: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(-0.02561299058090667);
-            let c1424: T = c1422 - c1423;
-            let c1425: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.2499413354717484);
-            let c1426: T = c1424 - c1425;
-            let c1427: T = c1393 - c1395;
-            let c1429: T = c1427
-                * <T as ::mpc_runtime::Scalar>::constant(0.9186929668424508);
-            let c1430: T = c1371 + c1429;
-            let c1433: T = <T as ::mpc_runtime::Scalar>::constant(1.0550594650888556)
-                * c1427;
-            let c1434: T = c1375 + c1433;
-            let c1437: T = <T as ::mpc_runtime::Scalar>::constant(1.1862356996196293)
-                * c1427;
-            let c1438: T = c1379 + c1437;
-            let c1442: T = c1427
-                * <T as ::mpc_runtime::Scalar>::constant(32.45777325435128);
-            let c1443: T = c1384 + c1442;
-            let c1452: T = self.obs[26usize][0usize];
-            let c1453: T = self.obs[26usize][1usize];
-            let c1454: T = reference.track[26usize][0usize];
-            let c1478: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.028267135614671608);
-            let c1479: T = c1453 - c1478;
-            let c1480: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.02768942652910133);
-            let c1481: T = c1479 - c1480;
-            let c1482: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(-0.026805869751358888);
-            let c1483: T = c1481 - c1482;
-            let c1484: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.22432834489084172);
-            let c1485: T = c1483 - c1484;
-            let c1486: T = c1452 - c1454;
-            let c1488: T = c1486
-                * <T as ::mpc_runtime::Scalar>::constant(0.7786753539124516);
-            let c1489: T = c1430 + c1488;
-            let c1492: T = <T as ::mpc_runtime::Scalar>::constant(0.9186929668424508)
-                * c1486;
-            let c1493: T = c1434 + c1492;
-            let c1496: T = <T as ::mpc_runtime::Scalar>::constant(1.0550594650888556)
-                * c1486;
-            let c1497: T = c1438 + c1496;
-            let c1501: T = c1486
-                * <T as ::mpc_runtime::Scalar>::constant(33.64400895397091);
-            let c1502: T = c1443 + c1501;
-            let c1511: T = self.obs[27usize][0usize];
-            let c1512: T = self.obs[27usize][1usize];
-            let c1513: T = reference.track[27usize][0usize];
-            let c1537: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.028545331077859313);
-            let c1538: T = c1512 - c1537;
-            let c1539: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.028267135614671608);
-            let c1540: T = c1538 - c1539;
-            let c1541: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(-0.02768942652910133);
-            let c1542: T = c1540 - c1541;
-            let c1543: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.19752247513948284);
-            let c1544: T = c1542 - c1543;
-            let c1545: T = c1511 - c1513;
-            let c1547: T = c1545
-                * <T as ::mpc_runtime::Scalar>::constant(0.6365211853401731);
-            let c1548: T = c1489 + c1547;
-            let c1551: T = <T as ::mpc_runtime::Scalar>::constant(0.7786753539124516)
-                * c1545;
-            let c1552: T = c1493 + c1551;
-            let c1555: T = <T as ::mpc_runtime::Scalar>::constant(0.9186929668424508)
-                * c1545;
-            let c1556: T = c1497 + c1555;
-            let c1560: T = c1545
-                * <T as ::mpc_runtime::Scalar>::constant(34.69906841905976);
-            let c1561: T = c1502 + c1560;
-            let c1570: T = self.obs[28usize][0usize];
-            let c1571: T = self.obs[28usize][1usize];
-            let c1572: T = reference.track[28usize][0usize];
-            let c1596: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.02853303220179662);
-            let c1597: T = c1571 - c1596;
-            let c1598: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.028545331077859313);
-            let c1599: T = c1597 - c1598;
-            let c1600: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(-0.028267135614671608);
-            let c1601: T = c1599 - c1600;
-            let c1602: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.1698330486103815);
-            let c1603: T = c1601 - c1602;
-            let c1604: T = c1570 - c1572;
-            let c1606: T = c1604
-                * <T as ::mpc_runtime::Scalar>::constant(0.49370656006857944);
-            let c1607: T = c1548 + c1606;
-            let c1610: T = <T as ::mpc_runtime::Scalar>::constant(0.6365211853401731)
-                * c1604;
-            let c1611: T = c1552 + c1610;
-            let c1614: T = <T as ::mpc_runtime::Scalar>::constant(0.7786753539124516)
-                * c1604;
-            let c1615: T = c1556 + c1614;
-            let c1619: T = c1604
-                * <T as ::mpc_runtime::Scalar>::constant(35.61776138590221);
-            let c1620: T = c1561 + c1619;
-            let c1629: T = self.obs[29usize][0usize];
-            let c1630: T = self.obs[29usize][1usize];
-            let c1631: T = reference.track[29usize][0usize];
-            let c1632: T = reference.track[29usize][1usize];
-            let c1655: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(-0.028241749855555744);
-            let c1656: T = c1630 - c1655;
-            let c1657: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(-0.02853303220179662);
-            let c1658: T = c1656 - c1657;
-            let c1659: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(-0.028545331077859313);
-            let c1660: T = c1658 - c1659;
-            let c1661: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.1415659129957099);
-            let c1662: T = c1660 - c1661;
-            let c1663: T = c1629 - c1631;
-            let c1665: T = c1663
-                * <T as ::mpc_runtime::Scalar>::constant(0.3516561673835395);
-            let c1666: T = c1607 + c1665;
-            let c1669: T = <T as ::mpc_runtime::Scalar>::constant(0.49370656006857944)
-                * c1663;
-            let c1670: T = c1611 + c1669;
-            let c1673: T = <T as ::mpc_runtime::Scalar>::constant(0.6365211853401731)
-                * c1663;
-            let c1674: T = c1615 + c1673;
-            let c1678: T = c1663
-                * <T as ::mpc_runtime::Scalar>::constant(36.39643673981466);
-            let c1679: T = c1620 + c1678;
-            let c1690: T = c1663
-                * <T as ::mpc_runtime::Scalar>::constant(0.703312334767079);
-            let c1691: T = c1666 + c1690;
-            let c1695: T = c1663
-                * <T as ::mpc_runtime::Scalar>::constant(0.9874131201371589);
-            let c1696: T = c1670 + c1695;
-            let c1702: T = c1663
-                * <T as ::mpc_runtime::Scalar>::constant(1.2730423706803462);
-            let c1703: T = c1674 + c1702;
-            let c1711: T = c1663
-                * <T as ::mpc_runtime::Scalar>::constant(72.79287347962932);
-            let c1712: T = c1679 + c1711;
-            let c1721: T = c1630 - c1632;
-            let c1724: T = c1721
-                * <T as ::mpc_runtime::Scalar>::constant(-0.5648349971111148);
-            let c1725: T = c1691 + c1724;
-            let c1729: T = c1721
-                * <T as ::mpc_runtime::Scalar>::constant(-0.5706606440359324);
-            let c1730: T = c1696 + c1729;
-            let c1736: T = c1721
-                * <T as ::mpc_runtime::Scalar>::constant(-0.5709066215571863);
-            let c1737: T = c1703 + c1736;
-            let c1745: T = c1721
-                * <T as ::mpc_runtime::Scalar>::constant(2.8313182599141977);
-            let c1746: T = c1712 + c1745;
-            qp.g[0usize] = c1725;
-            qp.g[1usize] = c1730;
-            qp.g[2usize] = c1737;
-            qp.g[3usize] = c1746;
-            self.offset[0usize + 0usize] = c45;
-            self.offset[30usize + 0usize] = c45;
-            self.offset[0usize + 1usize] = c70;
-            self.offset[30usize + 1usize] = c70;
-            self.offset[0usize + 2usize] = c102;
-            self.offset[30usize + 2usize] = c102;
-            self.offset[0usize + 3usize] = c141;
-            self.offset[30usize + 3usize] = c141;
-            self.offset[0usize + 4usize] = c187;
-            self.offset[30usize + 4usize] = c187;
-            self.offset[0usize + 5usize] = c246;
-            self.offset[30usize + 5usize] = c246;
-            self.offset[0usize + 6usize] = c305;
-            self.offset[30usize + 6usize] = c305;
-            self.offset[0usize + 7usize] = c364;
-            self.offset[30usize + 7usize] = c364;
-            self.offset[0usize + 8usize] = c423;
-            self.offset[30usize + 8usize] = c423;
-            self.offset[0usize + 9usize] = c482;
-            self.offset[30usize + 9usize] = c482;
-            self.offset[0usize + 10usize] = c541;
-            self.offset[30usize + 10usize] = c541;
-            self.offset[0usize + 11usize] = c600;
-            self.offset[30usize + 11usize] = c600;
-            self.offset[0usize + 12usize] = c659;
-            self.offset[30usize + 12usize] = c659;
-            self.offset[0usize + 13usize] = c718;
-            self.offset[30usize + 13usize] = c718;
-            self.offset[0usize + 14usize] = c777;
-            self.offset[30usize + 14usize] = c777;
-            self.offset[0usize + 15usize] = c836;
-            self.offset[30usize + 15usize] = c836;
-            self.offset[0usize + 16usize] = c895;
-            self.offset[30usize + 16usize] = c895;
-            self.offset[0usize + 17usize] = c954;
-            self.offset[30usize + 17usize] = c954;
-            self.offset[0usize + 18usize] = c1013;
-            self.offset[30usize + 18usize] = c1013;
-            self.offset[0usize + 19usize] = c1072;
-            self.offset[30usize + 19usize] = c1072;
-            self.offset[0usize + 20usize] = c1131;
-            self.offset[30usize + 20usize] = c1131;
-            self.offset[0usize + 21usize] = c1190;
-            self.offset[30usize + 21usize] = c1190;
-            self.offset[0usize + 22usize] = c1249;
-            self.offset[30usize + 22usize] = c1249;
-            self.offset[0usize + 23usize] = c1308;
-            self.offset[30usize + 23usize] = c1308;
-            self.offset[0usize + 24usize] = c1367;
-            self.offset[30usize + 24usize] = c1367;
-            self.offset[0usize + 25usize] = c1426;
-            self.offset[30usize + 25usize] = c1426;
-            self.offset[0usize + 26usize] = c1485;
-            self.offset[30usize + 26usize] = c1485;
-            self.offset[0usize + 27usize] = c1544;
-            self.offset[30usize + 27usize] = c1544;
-            self.offset[0usize + 28usize] = c1603;
-            self.offset[30usize + 28usize] = c1603;
-            self.offset[0usize + 29usize] = c1662;
-            self.offset[30usize + 29usize] = c1662;
+            let c0: T = moves[0][0];
+            let c1: T = moves[1][0];
+            let c2: T = moves[2][0];
+            let c3: T = moves[3][0];
+            let c9: T = uref[0] * T::constant(-0.02);
+            let c16: T = c1 * T::constant(-0.1);
+            let c22: T = c2 * T::constant(-0.1);
+            let c45: T = self.obs[0][1] - c0 * T::constant(0.04893153333333333);
+            let c70: T = self.obs[1][1] - c0 * T::constant(0.0465336487616969)
+                - c1 * T::constant(0.04893153333333333);
+            let c71: T = self.obs[1][0] - reference.track[1][0];
+            let c102: T = self.obs[2][1] - c0 * T::constant(0.04377401419856881)
+                - c1 * T::constant(0.0465336487616969)
+                - c2 * T::constant(0.04893153333333333);
+            let c103: T = self.obs[2][0] - reference.track[2][0];
+            let c141: T = self.obs[3][1] - c0 * T::constant(0.0406938431542533)
+                - c1 * T::constant(0.04377401419856881)
+                - c2 * T::constant(0.0465336487616969)
+                - c3 * T::constant(0.04893153333333333);
+            let c142: T = self.obs[3][0] - reference.track[3][0];
+            let c187: T = self.obs[4][1] - c0 * T::constant(0.03733587262211058)
+                - c1 * T::constant(0.0406938431542533)
+                - c2 * T::constant(0.04377401419856881)
+                - c3 * T::constant(0.09546518209503023);
+            let c188: T = self.obs[4][0] - reference.track[4][0];
+            let c246: T = self.obs[5][1] - c0 * T::constant(0.03374388475625028)
+                - c1 * T::constant(0.03733587262211058)
+                - c2 * T::constant(0.0406938431542533)
+                - c3 * T::constant(0.13923919629359904);
+            let c247: T = self.obs[5][0] - reference.track[5][0];
+            let c305: T = self.obs[6][1] - c0 * T::constant(0.029962237067660862)
+                - c1 * T::constant(0.03374388475625028)
+                - c2 * T::constant(0.03733587262211058)
+                - c3 * T::constant(0.17993303944785233);
+            let c306: T = self.obs[6][0] - reference.track[6][0];
+            let c364: T = self.obs[7][1] - c0 * T::constant(0.026035405406239772)
+                - c1 * T::constant(0.029962237067660862)
+                - c2 * T::constant(0.03374388475625028)
+                - c3 * T::constant(0.2172689120699629);
+            let c365: T = self.obs[7][0] - reference.track[7][0];
+            let c423: T = self.obs[8][1] - c0 * T::constant(0.022007543703629086)
+                - c1 * T::constant(0.026035405406239772)
+                - c2 * T::constant(0.029962237067660862)
+                - c3 * T::constant(0.2510127968262132);
+            let c424: T = self.obs[8][0] - reference.track[8][0];
+            let c482: T = self.obs[9][1] - c0 * T::constant(0.01792206413174054)
+                - c1 * T::constant(0.022007543703629086)
+                - c2 * T::constant(0.026035405406239772)
+                - c3 * T::constant(0.28097503389387407);
+            let c483: T = self.obs[9][0] - reference.track[9][0];
+            let c541: T = self.obs[10][1] - c0 * T::constant(0.013821240988583519)
+                - c1 * T::constant(0.01792206413174054)
+                - c2 * T::constant(0.022007543703629086)
+                - c3 * T::constant(0.30701043930011385);
+            let c542: T = self.obs[10][0] - reference.track[10][0];
+            let c600: T = self.obs[11][1] - c0 * T::constant(0.0097458412607637)
+                - c1 * T::constant(0.013821240988583519)
+                - c2 * T::constant(0.01792206413174054)
+                - c3 * T::constant(0.3290179830037429);
+            let c601: T = self.obs[11][0] - reference.track[11][0];
+            let c659: T = self.obs[12][1] - c0 * T::constant(0.005734784435090292)
+                - c1 * T::constant(0.0097458412607637)
+                - c2 * T::constant(0.013821240988583519)
+                - c3 * T::constant(0.34694004713548343);
+            let c660: T = self.obs[12][0] - reference.track[12][0];
+            let c718: T = self.obs[13][1] - c0 * T::constant(0.0018248337443842436)
+                - c1 * T::constant(0.005734784435090292)
+                - c2 * T::constant(0.0097458412607637)
+                - c3 * T::constant(0.36076128812406694);
+            let c719: T = self.obs[13][0] - reference.track[13][0];
+            let c777: T = self.obs[14][1] - c0 * T::constant(-0.0019496793609797994)
+                - c1 * T::constant(0.0018248337443842436)
+                - c2 * T::constant(0.005734784435090292)
+                - c3 * T::constant(0.3705071293848306);
+            let c778: T = self.obs[14][0] - reference.track[14][0];
+            let c836: T = self.obs[15][1] - c0 * T::constant(-0.005557096119939996)
+                - c1 * T::constant(-0.0019496793609797994)
+                - c2 * T::constant(0.0018248337443842436)
+                - c3 * T::constant(0.3762419138199209);
+            let c837: T = self.obs[15][0] - reference.track[15][0];
+            let c895: T = self.obs[16][1] - c0 * T::constant(-0.008968635743996482)
+                - c1 * T::constant(-0.005557096119939996)
+                - c2 * T::constant(-0.0019496793609797994)
+                - c3 * T::constant(0.37806674756430514);
+            let c896: T = self.obs[16][0] - reference.track[16][0];
+            let c954: T = self.obs[17][1] - c0 * T::constant(-0.012158564463021514)
+                - c1 * T::constant(-0.008968635743996482)
+                - c2 * T::constant(-0.005557096119939996)
+                - c3 * T::constant(0.37611706820332536);
+            let c955: T = self.obs[17][0] - reference.track[17][0];
+            let c1013: T = self.obs[18][1] - c0 * T::constant(-0.015104328098803348)
+                - c1 * T::constant(-0.012158564463021514)
+                - c2 * T::constant(-0.008968635743996482)
+                - c3 * T::constant(0.37055997208338537);
+            let c1014: T = self.obs[18][0] - reference.track[18][0];
+            let c1072: T = self.obs[19][1] - c0 * T::constant(-0.0177866482979305)
+                - c1 * T::constant(-0.015104328098803348)
+                - c2 * T::constant(-0.012158564463021514)
+                - c3 * T::constant(0.3615913363393889);
+            let c1073: T = self.obs[19][0] - reference.track[19][0];
+            let c1131: T = self.obs[20][1] - c0 * T::constant(-0.020189582906399925)
+                - c1 * T::constant(-0.0177866482979305)
+                - c2 * T::constant(-0.015104328098803348)
+                - c3 * T::constant(0.3494327718763674);
+            let c1132: T = self.obs[20][0] - reference.track[20][0];
+            let c1190: T = self.obs[21][1] - c0 * T::constant(-0.022300551300630765)
+                - c1 * T::constant(-0.020189582906399925)
+                - c2 * T::constant(-0.0177866482979305)
+                - c3 * T::constant(0.33432844377756404);
+            let c1191: T = self.obs[21][0] - reference.track[21][0];
+            let c1249: T = self.obs[22][1] - c0 * T::constant(-0.0241103258008544)
+                - c1 * T::constant(-0.022300551300630765)
+                - c2 * T::constant(-0.020189582906399925)
+                - c3 * T::constant(0.3165417954796335);
+            let c1250: T = self.obs[22][0] - reference.track[22][0];
+            let c1308: T = self.obs[23][1] - c0 * T::constant(-0.02561299058090667)
+                - c1 * T::constant(-0.0241103258008544)
+                - c2 * T::constant(-0.022300551300630765)
+                - c3 * T::constant(0.2963522125732336);
+            let c1309: T = self.obs[23][0] - reference.track[23][0];
+            let c1367: T = self.obs[24][1] - c0 * T::constant(-0.026805869751358888)
+                - c1 * T::constant(-0.02561299058090667)
+                - c2 * T::constant(-0.0241103258008544)
+                - c3 * T::constant(0.27405166127260283);
+            let c1368: T = self.obs[24][0] - reference.track[24][0];
+            let c1426: T = self.obs[25][1] - c0 * T::constant(-0.02768942652910133)
+                - c1 * T::constant(-0.026805869751358888)
+                - c2 * T::constant(-0.02561299058090667)
+                - c3 * T::constant(0.2499413354717484);
+            let c1427: T = self.obs[25][0] - reference.track[25][0];
+            let c1485: T = self.obs[26][1] - c0 * T::constant(-0.028267135614671608)
+                - c1 * T::constant(-0.02768942652910133)
+                - c2 * T::constant(-0.026805869751358888)
+                - c3 * T::constant(0.22432834489084172);
+            let c1486: T = self.obs[26][0] - reference.track[26][0];
+            let c1544: T = self.obs[27][1] - c0 * T::constant(-0.028545331077859313)
+                - c1 * T::constant(-0.028267135614671608)
+                - c2 * T::constant(-0.02768942652910133)
+                - c3 * T::constant(0.19752247513948284);
+            let c1545: T = self.obs[27][0] - reference.track[27][0];
+            let c1603: T = self.obs[28][1] - c0 * T::constant(-0.02853303220179662)
+                - c1 * T::constant(-0.028545331077859313)
+                - c2 * T::constant(-0.028267135614671608)
+                - c3 * T::constant(0.1698330486103815);
+            let c1604: T = self.obs[28][0] - reference.track[28][0];
+            let c1630: T = self.obs[29][1];
+            let c1662: T = c1630 - c0 * T::constant(-0.028241749855555744)
+                - c1 * T::constant(-0.02853303220179662)
+                - c2 * T::constant(-0.028545331077859313)
+                - c3 * T::constant(0.1415659129957099);
+            let c1663: T = self.obs[29][0] - reference.track[29][0];
+            let c1721: T = c1630 - reference.track[29][1];
+            let c1725: T = c9 + uprev[0] * T::constant(-0.1)
+                + c0 * T::constant(0.22000000000000003) + c16
+                + (self.obs[0][0] - reference.track[0][0])
+                    * T::constant(0.12324583333333332)
+                + c71 * T::constant(0.3620677473510833)
+                + c103 * T::constant(0.5879790922517267)
+                + c142 * T::constant(0.7992734168125487)
+                + c188 * T::constant(0.9944543463562775)
+                + c247 * T::constant(1.172242001744921)
+                + c306 * T::constant(1.3315770462246475)
+                + c365 * T::constant(1.471622413498016)
+                + c424 * T::constant(1.5917627910181)
+                + c483 * T::constant(1.6916019515840712)
+                + c542 * T::constant(1.7709580437428603)
+                + c601 * T::constant(1.8298569671609726)
+                + c660 * T::constant(1.8685239729402738)
+                + c719 * T::constant(1.8873736407488506)
+                + c778 * T::constant(1.886998394581345)
+                + c837 * T::constant(1.8681557269316824)
+                + c896 * T::constant(1.8317543071542586)
+                + c955 * T::constant(1.7788391538261838)
+                + c1014 * T::constant(1.710576053040231)
+                + c1073 * T::constant(1.6282354048103318)
+                + c1132 * T::constant(1.5331756782293382)
+                + c1191 * T::constant(1.426826652767887)
+                + c1250 * T::constant(1.310672618242331)
+                + c1309 * T::constant(1.1862356996196293)
+                + c1368 * T::constant(1.0550594650888556)
+                + c1427 * T::constant(0.9186929668424508)
+                + c1486 * T::constant(0.7786753539124516)
+                + c1545 * T::constant(0.6365211853401731)
+                + c1604 * T::constant(0.49370656006857944)
+                + c1663 * T::constant(0.3516561673835395)
+                + c1663 * T::constant(0.703312334767079)
+                + c1721 * T::constant(-0.5648349971111148);
+            let c1730: T = c9 + c0 * T::constant(-0.1)
+                + c1 * T::constant(0.22000000000000003) + c22
+                + T::constant(0.12324583333333332) * c71
+                + T::constant(0.3620677473510833) * c103
+                + T::constant(0.5879790922517267) * c142
+                + T::constant(0.7992734168125487) * c188
+                + T::constant(0.9944543463562775) * c247
+                + T::constant(1.172242001744921) * c306
+                + T::constant(1.3315770462246475) * c365
+                + T::constant(1.471622413498016) * c424
+                + T::constant(1.5917627910181) * c483
+                + T::constant(1.6916019515840712) * c542
+                + T::constant(1.7709580437428603) * c601
+                + T::constant(1.8298569671609726) * c660
+                + T::constant(1.8685239729402738) * c719
+                + T::constant(1.8873736407488506) * c778
+                + T::constant(1.886998394581345) * c837
+                + T::constant(1.8681557269316824) * c896
+                + T::constant(1.8317543071542586) * c955
+                + T::constant(1.7788391538261838) * c1014
+                + T::constant(1.710576053040231) * c1073
+                + T::constant(1.6282354048103318) * c1132
+                + T::constant(1.5331756782293382) * c1191
+                + T::constant(1.426826652767887) * c1250
+                + T::constant(1.310672618242331) * c1309
+                + T::constant(1.1862356996196293) * c1368
+                + T::constant(1.0550594650888556) * c1427
+                + T::constant(0.9186929668424508) * c1486
+                + T::constant(0.7786753539124516) * c1545
+                + T::constant(0.6365211853401731) * c1604
+                + T::constant(0.49370656006857944) * c1663
+                + c1663 * T::constant(0.9874131201371589)
+                + c1721 * T::constant(-0.5706606440359324);
+            let c1737: T = c9 + c16 + c2 * T::constant(0.22000000000000003)
+                + c3 * T::constant(-0.1) + T::constant(0.12324583333333332) * c103
+                + T::constant(0.3620677473510833) * c142
+                + T::constant(0.5879790922517267) * c188
+                + T::constant(0.7992734168125487) * c247
+                + T::constant(0.9944543463562775) * c306
+                + T::constant(1.172242001744921) * c365
+                + T::constant(1.3315770462246475) * c424
+                + T::constant(1.471622413498016) * c483
+                + T::constant(1.5917627910181) * c542
+                + T::constant(1.6916019515840712) * c601
+                + T::constant(1.7709580437428603) * c660
+                + T::constant(1.8298569671609726) * c719
+                + T::constant(1.8685239729402738) * c778
+                + T::constant(1.8873736407488506) * c837
+                + T::constant(1.886998394581345) * c896
+                + T::constant(1.8681557269316824) * c955
+                + T::constant(1.8317543071542586) * c1014
+                + T::constant(1.7788391538261838) * c1073
+                + T::constant(1.710576053040231) * c1132
+                + T::constant(1.6282354048103318) * c1191
+                + T::constant(1.5331756782293382) * c1250
+                + T::constant(1.426826652767887) * c1309
+                + T::constant(1.310672618242331) * c1368
+                + T::constant(1.1862356996196293) * c1427
+                + T::constant(1.0550594650888556) * c1486
+                + T::constant(0.9186929668424508) * c1545
+                + T::constant(0.7786753539124516) * c1604
+                + T::constant(0.6365211853401731) * c1663
+                + c1663 * T::constant(1.2730423706803462)
+                + c1721 * T::constant(-0.5709066215571863);
+            let c1746: T = c9 + c22 + c3 * T::constant(0.12000000000000001)
+                + T::constant(0.12324583333333332) * c142
+                + c188 * T::constant(0.4853135806844166)
+                + c247 * T::constant(1.0732926729361434)
+                + c306 * T::constant(1.872566089748692)
+                + c365 * T::constant(2.8670204361049696)
+                + c424 * T::constant(4.0392624378498905)
+                + c483 * T::constant(5.370839484074538)
+                + c542 * T::constant(6.842461897572555)
+                + c601 * T::constant(8.434224688590655)
+                + c660 * T::constant(10.125826640174726)
+                + c719 * T::constant(11.896784683917588)
+                + c778 * T::constant(13.726641651078559)
+                + c837 * T::constant(15.595165624018831)
+                + c896 * T::constant(17.48253926476768)
+                + c955 * T::constant(19.369537659349024)
+                + c1014 * T::constant(21.237693386280707)
+                + c1073 * T::constant(23.069447693434967)
+                + c1132 * T::constant(24.848286847261146)
+                + c1191 * T::constant(26.558862900301385)
+                + c1250 * T::constant(28.187098305111718)
+                + c1309 * T::constant(29.720273983341055)
+                + c1368 * T::constant(31.14710063610894)
+                + c1427 * T::constant(32.45777325435128)
+                + c1486 * T::constant(33.64400895397091)
+                + c1545 * T::constant(34.69906841905976)
+                + c1604 * T::constant(35.61776138590221)
+                + c1663 * T::constant(36.39643673981466)
+                + c1663 * T::constant(72.79287347962932)
+                + c1721 * T::constant(2.8313182599141977);
+            qp.g[0] = c1725;
+            qp.g[1] = c1730;
+            qp.g[2] = c1737;
+            qp.g[3] = c1746;
+            self.offset[0 + 0] = c45;
+            self.offset[30 + 0] = c45;
+            self.offset[0 + 1] = c70;
+            self.offset[30 + 1] = c70;
+            self.offset[0 + 2] = c102;
+            self.offset[30 + 2] = c102;
+            self.offset[0 + 3] = c141;
+            self.offset[30 + 3] = c141;
+            self.offset[0 + 4] = c187;
+            self.offset[30 + 4] = c187;
+            self.offset[0 + 5] = c246;
+            self.offset[30 + 5] = c246;
+            self.offset[0 + 6] = c305;
+            self.offset[30 + 6] = c305;
+            self.offset[0 + 7] = c364;
+            self.offset[30 + 7] = c364;
+            self.offset[0 + 8] = c423;
+            self.offset[30 + 8] = c423;
+            self.offset[0 + 9] = c482;
+            self.offset[30 + 9] = c482;
+            self.offset[0 + 10] = c541;
+            self.offset[30 + 10] = c541;
+            self.offset[0 + 11] = c600;
+            self.offset[30 + 11] = c600;
+            self.offset[0 + 12] = c659;
+            self.offset[30 + 12] = c659;
+            self.offset[0 + 13] = c718;
+            self.offset[30 + 13] = c718;
+            self.offset[0 + 14] = c777;
+            self.offset[30 + 14] = c777;
+            self.offset[0 + 15] = c836;
+            self.offset[30 + 15] = c836;
+            self.offset[0 + 16] = c895;
+            self.offset[30 + 16] = c895;
+            self.offset[0 + 17] = c954;
+            self.offset[30 + 17] = c954;
+            self.offset[0 + 18] = c1013;
+            self.offset[30 + 18] = c1013;
+            self.offset[0 + 19] = c1072;
+            self.offset[30 + 19] = c1072;
+            self.offset[0 + 20] = c1131;
+            self.offset[30 + 20] = c1131;
+            self.offset[0 + 21] = c1190;
+            self.offset[30 + 21] = c1190;
+            self.offset[0 + 22] = c1249;
+            self.offset[30 + 22] = c1249;
+            self.offset[0 + 23] = c1308;
+            self.offset[30 + 23] = c1308;
+            self.offset[0 + 24] = c1367;
+            self.offset[30 + 24] = c1367;
+            self.offset[0 + 25] = c1426;
+            self.offset[30 + 25] = c1426;
+            self.offset[0 + 26] = c1485;
+            self.offset[30 + 26] = c1485;
+            self.offset[0 + 27] = c1544;
+            self.offset[30 + 27] = c1544;
+            self.offset[0 + 28] = c1603;
+            self.offset[30 + 28] = c1603;
+            self.offset[0 + 29] = c1662;
+            self.offset[30 + 29] = c1662;
         }
     }
     #[inline(always)]
@@ -2180,8 +1072,8 @@ for MassSpringDamperKernels<T> {
     ) {
         let p = params.scalars();
         let uprev = reference.previous_input.to_array();
-        let lo: [T; 1usize] = [<T as ::mpc_runtime::Scalar>::constant(-3.0)];
-        let hi: [T; 1usize] = [<T as ::mpc_runtime::Scalar>::constant(3.0)];
+        let lo: [T; 1usize] = [T::constant(-3.0)];
+        let hi: [T; 1usize] = [T::constant(3.0)];
         for j in 0..4usize {
             for i in 0..1usize {
                 qp.lb[j * 1usize + i] = lo[i];
@@ -2190,11 +1082,11 @@ for MassSpringDamperKernels<T> {
         }
         for k in 0..30usize {
             let r = 0usize + k;
-            qp.lba[r] = <T as ::mpc_runtime::Scalar>::constant(-0.8) - self.offset[r];
+            qp.lba[r] = T::constant(-0.8) - self.offset[r];
         }
         for k in 0..30usize {
             let r = 30usize + k;
-            qp.uba[r] = <T as ::mpc_runtime::Scalar>::constant(0.8) - self.offset[r];
+            qp.uba[r] = T::constant(0.8) - self.offset[r];
         }
     }
     fn increment_limits(params: &MassSpringDamperParams<T>) -> [(T, T); 1usize] {
@@ -2230,24 +1122,20 @@ for MassSpringDamperKernels<T> {
             self.jac[k] = jac;
             let (obs, obs_jac) = MassSpringDamper::observe(&next, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(50.0) * e * e;
-            let v = <T as ::mpc_runtime::Scalar>::constant(-0.8) - obs[1usize];
+            cost += T::constant(50.0) * e * e;
+            let v = T::constant(-0.8) - obs[1usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(200.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(2.0) * v * v;
+                cost += T::constant(200.0) * v + T::constant(2.0) * v * v;
             }
-            let v = obs[1usize] - <T as ::mpc_runtime::Scalar>::constant(0.8);
+            let v = obs[1usize] - T::constant(0.8);
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(200.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(2.0) * v * v;
+                cost += T::constant(200.0) * v + T::constant(2.0) * v * v;
             }
             if k == 29usize {
                 let e = obs[0usize] - reference.track[k][0usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
+                cost += T::constant(100.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+                cost += T::constant(10.0) * e * e;
             }
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
@@ -2264,39 +1152,28 @@ for MassSpringDamperKernels<T> {
             let obs = &self.obs[k];
             let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
             dy[0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(100.0)
-                    * (obs[0usize] - reference.track[k][0usize]);
-            let v = <T as ::mpc_runtime::Scalar>::constant(-0.8) - obs[1usize];
+                += T::constant(100.0) * (obs[0usize] - reference.track[k][0usize]);
+            let v = T::constant(-0.8) - obs[1usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
                 dy[1usize]
                     += -<T as ::mpc_runtime::Real>::ONE
-                        * (<T as ::mpc_runtime::Scalar>::constant(200.0)
-                            + <T as ::mpc_runtime::Scalar>::constant(4.0) * v);
+                        * (T::constant(200.0) + T::constant(4.0) * v);
             }
-            let v = obs[1usize] - <T as ::mpc_runtime::Scalar>::constant(0.8);
+            let v = obs[1usize] - T::constant(0.8);
             if v > <T as ::mpc_runtime::Real>::ZERO {
                 dy[1usize]
                     += <T as ::mpc_runtime::Real>::ONE
-                        * (<T as ::mpc_runtime::Scalar>::constant(200.0)
-                            + <T as ::mpc_runtime::Scalar>::constant(4.0) * v);
+                        * (T::constant(200.0) + T::constant(4.0) * v);
             }
             if k == 29usize {
                 dy[0usize]
-                    += <T as ::mpc_runtime::Scalar>::constant(200.0)
-                        * (obs[0usize] - reference.track[k][0usize]);
+                    += T::constant(200.0) * (obs[0usize] - reference.track[k][0usize]);
                 dy[1usize]
-                    += <T as ::mpc_runtime::Scalar>::constant(20.0)
-                        * (obs[1usize] - reference.track[k][1usize]);
+                    += T::constant(20.0) * (obs[1usize] - reference.track[k][1usize]);
             }
             let c: [[T; 2usize]; 2usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                ],
+                [T::constant(1.0), T::constant(0.0)],
+                [T::constant(0.0), T::constant(1.0)],
             ];
             for o in 0..2usize {
                 for i in 0..2usize {
@@ -2304,8 +1181,8 @@ for MassSpringDamperKernels<T> {
                 }
             }
             let b: [[T; 1usize]; 2usize] = [
-                [<T as ::mpc_runtime::Scalar>::constant(0.0012324583333333332)],
-                [<T as ::mpc_runtime::Scalar>::constant(0.04893153333333333)],
+                [T::constant(0.0012324583333333332)],
+                [T::constant(0.04893153333333333)],
             ];
             let m = k.min(3usize);
             for i in 0..1usize {
@@ -2314,14 +1191,8 @@ for MassSpringDamperKernels<T> {
                 }
             }
             let a: [[T; 2usize]; 2usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.9950701666666667),
-                    <T as ::mpc_runtime::Scalar>::constant(0.04893153333333333),
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(-0.19572613333333333),
-                    <T as ::mpc_runtime::Scalar>::constant(0.9559249400000001),
-                ],
+                [T::constant(0.9950701666666667), T::constant(0.04893153333333333)],
+                [T::constant(-0.19572613333333333), T::constant(0.9559249400000001)],
             ];
             lambda = ::core::array::from_fn(|i| {
                 let mut s = <T as ::mpc_runtime::Real>::ZERO;
@@ -2334,23 +1205,18 @@ for MassSpringDamperKernels<T> {
         for j in 0..4usize {
             let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
             grad[j * 1usize + 0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.02)
-                    * (moves[j][0usize] - uref[0usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1)
-                        * (moves[j][0usize] - previous);
+                += T::constant(0.02) * (moves[j][0usize] - uref[0usize])
+                    + T::constant(0.1) * (moves[j][0usize] - previous);
             if j > 0 {
                 grad[(j - 1) * 1usize + 0usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.1)
-                        * (moves[j][0usize] - previous);
+                    -= T::constant(0.1) * (moves[j][0usize] - previous);
             }
         }
         for j in 0..4usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+            cost += T::constant(0.01) * e * e + T::constant(0.05) * d * d;
         }
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -2378,33 +1244,27 @@ for MassSpringDamperKernels<T> {
             states[k] = x;
             let obs = MassSpringDamper::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(50.0) * e * e;
-            let v = <T as ::mpc_runtime::Scalar>::constant(-0.8) - obs[1usize];
+            cost += T::constant(50.0) * e * e;
+            let v = T::constant(-0.8) - obs[1usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(200.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(2.0) * v * v;
+                cost += T::constant(200.0) * v + T::constant(2.0) * v * v;
             }
-            let v = obs[1usize] - <T as ::mpc_runtime::Scalar>::constant(0.8);
+            let v = obs[1usize] - T::constant(0.8);
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(200.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(2.0) * v * v;
+                cost += T::constant(200.0) * v + T::constant(2.0) * v * v;
             }
             if k == 29usize {
                 let e = obs[0usize] - reference.track[k][0usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(100.0) * e * e;
+                cost += T::constant(100.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+                cost += T::constant(10.0) * e * e;
             }
         }
         for j in 0..4usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+            cost += T::constant(0.01) * e * e + T::constant(0.05) * d * d;
         }
         (cost, states)
     }

@@ -218,78 +218,47 @@ impl ObstacleUnicycle {
         p: &[S; 0usize],
         e: &[S; 3usize],
     ) -> (S, [S; 2usize], [S; 3usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t94: S = e[0usize];
-        let t95: S = e[1usize];
-        let t96: S = e[2usize];
-        let t98: S = t0 - t94;
-        let t99: S = t98 * t98;
-        let t100: S = t1 - t95;
-        let t101: S = t100 * t100;
-        let t102: S = t99 + t101;
-        let t105: S = t102 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
-        let t106: S = ::mpc_runtime::Scalar::sqrt(t105);
-        let t107: S = t106 - t96;
-        let t108: S = t107 * t107;
-        let t109: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t108;
-        let t110: S = ::mpc_runtime::Scalar::sqrt(t109);
+        let t98: S = x[0] - e[0];
+        let t100: S = x[1] - e[1];
+        let t106: S = ::mpc_runtime::Scalar::sqrt(
+            t98 * t98 + t100 * t100 + S::constant(0.0001),
+        );
+        let t107: S = t106 - e[2];
+        let t110: S = ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t107 * t107);
         let t111: S = t107 + t110;
-        let t112: S = t111 * t111;
-        let t115: S = t112 * <S as ::mpc_runtime::Scalar>::constant(0.25);
-        let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t115;
-        let t116_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t116;
-        let t117: S = <S as ::mpc_runtime::Scalar>::constant(0.5) * t116_inv;
-        let t255: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t98;
-        let t256: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t106;
-        let t256_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t256;
-        let t258: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t107;
-        let t260: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t110;
-        let t260_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t260;
-        let t263: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t111;
-        let t269: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t100;
+        let t116: S = S::constant(0.01) + t111 * t111 * S::constant(0.25);
+        let t116_inv: S = S::constant(1.0) / t116;
+        let t117: S = S::constant(0.5) * t116_inv;
+        let t255: S = S::constant(2.0) * t98;
+        let t256: S = S::constant(2.0) * t106;
+        let t256_inv: S = S::constant(1.0) / t256;
+        let t258: S = S::constant(2.0) * t107;
+        let t260: S = S::constant(2.0) * t110;
+        let t260_inv: S = S::constant(1.0) / t260;
+        let t263: S = S::constant(2.0) * t111;
+        let t269: S = S::constant(2.0) * t100;
         let t279: S = t256_inv;
-        let t280: S = t258 * t279;
-        let t281: S = t280 * t260_inv;
+        let t281: S = t258 * t279 * t260_inv;
         let t282: S = t279 + t281;
-        let t283: S = t263 * t282;
-        let t284: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t283;
-        let t285: S = t117 * t284;
-        let t286: S = -t285;
-        let t287: S = t286 * t116_inv;
-        let t288: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t279;
-        let t294: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t281;
-        let t299: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t282;
-        let t331: S = t279 * t288;
-        let t332: S = -t331;
-        let t333: S = t332 * t256_inv;
-        let t334: S = t258 * t333;
-        let t335: S = t331 + t334;
-        let t336: S = t281 * t294;
-        let t337: S = t335 - t336;
-        let t338: S = t337 * t260_inv;
-        let t339: S = t333 + t338;
-        let t340: S = t282 * t299;
-        let t341: S = t263 * t339;
-        let t342: S = t340 + t341;
-        let t343: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t342;
+        let t284: S = S::constant(0.25) * (t263 * t282);
+        let t287: S = -(t117 * t284) * t116_inv;
+        let t331: S = t279 * (S::constant(2.0) * t279);
+        let t333: S = -t331 * t256_inv;
         let t344: S = t284 * t287;
-        let t345: S = t117 * t343;
-        let t346: S = t344 + t345;
-        let t347: S = -t346;
-        let t348: S = t347 - t344;
-        let t349: S = t348 * t116_inv;
+        let t349: S = (-(t344
+            + t117
+                * (S::constant(0.25)
+                    * (t282 * (S::constant(2.0) * t282)
+                        + t263
+                            * (t333
+                                + (t331 + t258 * t333 - t281 * (S::constant(2.0) * t281))
+                                    * t260_inv)))) - t344) * t116_inv;
         let t350: S = t255 * t287;
         let t351: S = t269 * t287;
-        let t352: S = t255 * t255;
-        let t353: S = t349 * t352;
-        let t354: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t287;
-        let t355: S = t353 + t354;
-        let t401: S = t255 * t269;
-        let t402: S = t349 * t401;
-        let t403: S = t269 * t269;
-        let t404: S = t349 * t403;
-        let t405: S = t354 + t404;
+        let t354: S = S::constant(2.0) * t287;
+        let t355: S = t349 * (t255 * t255) + t354;
+        let t402: S = t349 * (t255 * t269);
+        let t405: S = t354 + t349 * (t269 * t269);
         (t117, [t350, t351], [t355, t402, t405])
     }
     ///Penalty 0's value alone (what the objective sums).
@@ -300,27 +269,15 @@ impl ObstacleUnicycle {
         p: &[S; 0usize],
         e: &[S; 3usize],
     ) -> S {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t94: S = e[0usize];
-        let t95: S = e[1usize];
-        let t96: S = e[2usize];
-        let t98: S = t0 - t94;
-        let t99: S = t98 * t98;
-        let t100: S = t1 - t95;
-        let t101: S = t100 * t100;
-        let t102: S = t99 + t101;
-        let t105: S = t102 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
-        let t106: S = ::mpc_runtime::Scalar::sqrt(t105);
-        let t107: S = t106 - t96;
-        let t108: S = t107 * t107;
-        let t109: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t108;
-        let t110: S = ::mpc_runtime::Scalar::sqrt(t109);
-        let t111: S = t107 + t110;
-        let t112: S = t111 * t111;
-        let t115: S = t112 * <S as ::mpc_runtime::Scalar>::constant(0.25);
-        let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t115;
-        let t117: S = <S as ::mpc_runtime::Scalar>::constant(0.5) / t116;
+        let t98: S = x[0] - e[0];
+        let t100: S = x[1] - e[1];
+        let t107: S = ::mpc_runtime::Scalar::sqrt(
+            t98 * t98 + t100 * t100 + S::constant(0.0001),
+        ) - e[2];
+        let t111: S = t107
+            + ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t107 * t107);
+        let t117: S = S::constant(0.5)
+            / (S::constant(0.01) + t111 * t111 * S::constant(0.25));
         t117
     }
     ///Penalty 0's value and gradient (what the objective's gradient sums), without its Hessian.
@@ -331,45 +288,26 @@ impl ObstacleUnicycle {
         p: &[S; 0usize],
         e: &[S; 3usize],
     ) -> (S, [S; 2usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t94: S = e[0usize];
-        let t95: S = e[1usize];
-        let t96: S = e[2usize];
-        let t98: S = t0 - t94;
-        let t99: S = t98 * t98;
-        let t100: S = t1 - t95;
-        let t101: S = t100 * t100;
-        let t102: S = t99 + t101;
-        let t105: S = t102 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
-        let t106: S = ::mpc_runtime::Scalar::sqrt(t105);
-        let t107: S = t106 - t96;
-        let t108: S = t107 * t107;
-        let t109: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t108;
-        let t110: S = ::mpc_runtime::Scalar::sqrt(t109);
+        let t98: S = x[0] - e[0];
+        let t100: S = x[1] - e[1];
+        let t106: S = ::mpc_runtime::Scalar::sqrt(
+            t98 * t98 + t100 * t100 + S::constant(0.0001),
+        );
+        let t107: S = t106 - e[2];
+        let t110: S = ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t107 * t107);
         let t111: S = t107 + t110;
-        let t112: S = t111 * t111;
-        let t115: S = t112 * <S as ::mpc_runtime::Scalar>::constant(0.25);
-        let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t115;
-        let t116_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t116;
-        let t117: S = <S as ::mpc_runtime::Scalar>::constant(0.5) * t116_inv;
-        let t255: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t98;
-        let t256: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t106;
-        let t258: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t107;
-        let t260: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t110;
-        let t263: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t111;
-        let t269: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t100;
-        let t279: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t256;
-        let t280: S = t258 * t279;
-        let t281: S = t280 / t260;
-        let t282: S = t279 + t281;
-        let t283: S = t263 * t282;
-        let t284: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t283;
-        let t285: S = t117 * t284;
-        let t286: S = -t285;
-        let t287: S = t286 * t116_inv;
-        let t350: S = t255 * t287;
-        let t351: S = t269 * t287;
+        let t116: S = S::constant(0.01) + t111 * t111 * S::constant(0.25);
+        let t116_inv: S = S::constant(1.0) / t116;
+        let t117: S = S::constant(0.5) * t116_inv;
+        let t279: S = S::constant(1.0) / (S::constant(2.0) * t106);
+        let t287: S = -(t117
+            * (S::constant(0.25)
+                * (S::constant(2.0) * t111
+                    * (t279
+                        + S::constant(2.0) * t107 * t279 / (S::constant(2.0) * t110)))))
+            * t116_inv;
+        let t350: S = S::constant(2.0) * t98 * t287;
+        let t351: S = S::constant(2.0) * t100 * t287;
         (t117, [t350, t351])
     }
     ///The declared continuous dynamics: `x' = f(x, u, p)`.
@@ -379,13 +317,11 @@ impl ObstacleUnicycle {
         u: &[S; 2usize],
         p: &[S; 0usize],
     ) -> [S; 3usize] {
-        let t2: S = x[2usize];
-        let t3: S = u[0usize];
-        let t4: S = u[1usize];
-        let t5: S = ::mpc_runtime::Scalar::cos(t2);
-        let t6: S = t3 * t5;
-        let t7: S = ::mpc_runtime::Scalar::sin(t2);
-        let t8: S = t3 * t7;
+        let t2: S = x[2];
+        let t3: S = u[0];
+        let t4: S = u[1];
+        let t6: S = t3 * ::mpc_runtime::Scalar::cos(t2);
+        let t8: S = t3 * ::mpc_runtime::Scalar::sin(t2);
         [t6, t8, t4]
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
@@ -396,71 +332,39 @@ impl ObstacleUnicycle {
         u: &[S; 2usize],
         p: &[S; 0usize],
     ) -> [S; 3usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t3: S = u[0usize];
-        let t4: S = u[1usize];
-        let t5: S = ::mpc_runtime::Scalar::cos(t2);
-        let t6: S = t3 * t5;
-        let t7: S = ::mpc_runtime::Scalar::sin(t2);
-        let t8: S = t3 * t7;
-        let t14: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.025);
+        let t2: S = x[2];
+        let t3: S = u[0];
+        let t4: S = u[1];
+        let t14: S = t4 * S::constant(0.025);
         let t15: S = t2 + t14;
-        let t16: S = ::mpc_runtime::Scalar::cos(t15);
-        let t17: S = t3 * t16;
-        let t18: S = ::mpc_runtime::Scalar::sin(t15);
-        let t19: S = t3 * t18;
-        let t29: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.05);
+        let t17: S = t3 * ::mpc_runtime::Scalar::cos(t15);
+        let t19: S = t3 * ::mpc_runtime::Scalar::sin(t15);
+        let t29: S = t4 * S::constant(0.05);
         let t30: S = t2 + t29;
-        let t31: S = ::mpc_runtime::Scalar::cos(t30);
-        let t32: S = t3 * t31;
-        let t33: S = ::mpc_runtime::Scalar::sin(t30);
-        let t34: S = t3 * t33;
-        let t35: S = t17 + t17;
-        let t37: S = t35 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t38: S = t6 + t37;
-        let t39: S = t32 + t38;
-        let t41: S = t39 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333);
-        let t42: S = t0 + t41;
-        let t43: S = t19 + t19;
-        let t44: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t43;
-        let t45: S = t8 + t44;
-        let t46: S = t34 + t45;
-        let t47: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t46;
-        let t48: S = t1 + t47;
-        let t49: S = t4 + t4;
-        let t50: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t49;
-        let t51: S = t4 + t50;
-        let t52: S = t4 + t51;
-        let t53: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t52;
+        let t53: S = S::constant(0.008333333333333333)
+            * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
         let t54: S = t2 + t53;
-        let t55: S = ::mpc_runtime::Scalar::cos(t54);
-        let t56: S = t3 * t55;
-        let t57: S = ::mpc_runtime::Scalar::sin(t54);
-        let t58: S = t3 * t57;
         let t63: S = t14 + t54;
-        let t64: S = ::mpc_runtime::Scalar::cos(t63);
-        let t65: S = t3 * t64;
-        let t66: S = ::mpc_runtime::Scalar::sin(t63);
-        let t67: S = t3 * t66;
+        let t65: S = t3 * ::mpc_runtime::Scalar::cos(t63);
+        let t67: S = t3 * ::mpc_runtime::Scalar::sin(t63);
         let t76: S = t29 + t54;
-        let t77: S = ::mpc_runtime::Scalar::cos(t76);
-        let t78: S = t3 * t77;
-        let t79: S = ::mpc_runtime::Scalar::sin(t76);
-        let t80: S = t3 * t79;
-        let t81: S = t65 + t65;
-        let t82: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t81;
-        let t83: S = t56 + t82;
-        let t84: S = t78 + t83;
-        let t85: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t84;
-        let t86: S = t42 + t85;
-        let t87: S = t67 + t67;
-        let t88: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t87;
-        let t89: S = t58 + t88;
-        let t90: S = t80 + t89;
-        let t91: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t90;
-        let t92: S = t48 + t91;
+        let t86: S = x[0]
+            + (t3 * ::mpc_runtime::Scalar::cos(t30)
+                + (t3 * ::mpc_runtime::Scalar::cos(t2) + (t17 + t17) * S::constant(2.0)))
+                * S::constant(0.008333333333333333)
+            + S::constant(0.008333333333333333)
+                * (t3 * ::mpc_runtime::Scalar::cos(t76)
+                    + (t3 * ::mpc_runtime::Scalar::cos(t54)
+                        + S::constant(2.0) * (t65 + t65)));
+        let t92: S = x[1]
+            + S::constant(0.008333333333333333)
+                * (t3 * ::mpc_runtime::Scalar::sin(t30)
+                    + (t3 * ::mpc_runtime::Scalar::sin(t2)
+                        + S::constant(2.0) * (t19 + t19)))
+            + S::constant(0.008333333333333333)
+                * (t3 * ::mpc_runtime::Scalar::sin(t76)
+                    + (t3 * ::mpc_runtime::Scalar::sin(t54)
+                        + S::constant(2.0) * (t67 + t67)));
         let t93: S = t53 + t54;
         [t86, t92, t93]
     }
@@ -481,49 +385,28 @@ impl ObstacleUnicycle {
         u: &[S; 2usize],
         p: &[S; 0usize],
     ) -> ([S; 3usize], [S; 6usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t3: S = u[0usize];
-        let t4: S = u[1usize];
+        let t2: S = x[2];
+        let t3: S = u[0];
+        let t4: S = u[1];
         let t5: S = ::mpc_runtime::Scalar::cos(t2);
-        let t6: S = t3 * t5;
         let t7: S = ::mpc_runtime::Scalar::sin(t2);
-        let t8: S = t3 * t7;
-        let t14: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.025);
+        let t14: S = t4 * S::constant(0.025);
         let t15: S = t2 + t14;
         let t16: S = ::mpc_runtime::Scalar::cos(t15);
         let t17: S = t3 * t16;
         let t18: S = ::mpc_runtime::Scalar::sin(t15);
         let t19: S = t3 * t18;
-        let t29: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.05);
+        let t29: S = t4 * S::constant(0.05);
         let t30: S = t2 + t29;
         let t31: S = ::mpc_runtime::Scalar::cos(t30);
-        let t32: S = t3 * t31;
         let t33: S = ::mpc_runtime::Scalar::sin(t30);
-        let t34: S = t3 * t33;
-        let t35: S = t17 + t17;
-        let t37: S = t35 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t38: S = t6 + t37;
-        let t39: S = t32 + t38;
-        let t41: S = t39 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333);
-        let t42: S = t0 + t41;
-        let t43: S = t19 + t19;
-        let t44: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t43;
-        let t45: S = t8 + t44;
-        let t46: S = t34 + t45;
-        let t47: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t46;
-        let t48: S = t1 + t47;
-        let t49: S = t4 + t4;
-        let t50: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t49;
-        let t51: S = t4 + t50;
-        let t52: S = t4 + t51;
-        let t53: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t52;
+        let t41: S = (t3 * t31 + (t3 * t5 + (t17 + t17) * S::constant(2.0)))
+            * S::constant(0.008333333333333333);
+        let t53: S = S::constant(0.008333333333333333)
+            * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
         let t54: S = t2 + t53;
         let t55: S = ::mpc_runtime::Scalar::cos(t54);
-        let t56: S = t3 * t55;
         let t57: S = ::mpc_runtime::Scalar::sin(t54);
-        let t58: S = t3 * t57;
         let t63: S = t14 + t54;
         let t64: S = ::mpc_runtime::Scalar::cos(t63);
         let t65: S = t3 * t64;
@@ -531,118 +414,52 @@ impl ObstacleUnicycle {
         let t67: S = t3 * t66;
         let t76: S = t29 + t54;
         let t77: S = ::mpc_runtime::Scalar::cos(t76);
-        let t78: S = t3 * t77;
         let t79: S = ::mpc_runtime::Scalar::sin(t76);
-        let t80: S = t3 * t79;
-        let t81: S = t65 + t65;
-        let t82: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t81;
-        let t83: S = t56 + t82;
-        let t84: S = t78 + t83;
-        let t85: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t84;
-        let t86: S = t42 + t85;
-        let t87: S = t67 + t67;
-        let t88: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t87;
-        let t89: S = t58 + t88;
-        let t90: S = t80 + t89;
-        let t91: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t90;
-        let t92: S = t48 + t91;
+        let t85: S = S::constant(0.008333333333333333)
+            * (t3 * t77 + (t3 * t55 + S::constant(2.0) * (t65 + t65)));
+        let t86: S = x[0] + t41 + t85;
+        let t92: S = x[1]
+            + S::constant(0.008333333333333333)
+                * (t3 * t33 + (t3 * t7 + S::constant(2.0) * (t19 + t19)))
+            + S::constant(0.008333333333333333)
+                * (t3 * t79 + (t3 * t57 + S::constant(2.0) * (t67 + t67)));
         let t93: S = t53 + t54;
-        let t120: S = -t7;
-        let t121: S = t3 * t120;
         let t123: S = -t18;
         let t124: S = t3 * t123;
         let t127: S = -t33;
-        let t128: S = t3 * t127;
-        let t129: S = t124 + t124;
-        let t130: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t129;
-        let t131: S = t121 + t130;
-        let t132: S = t128 + t131;
-        let t133: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t132;
         let t134: S = -t57;
-        let t135: S = t3 * t134;
         let t139: S = -t66;
         let t140: S = t3 * t139;
         let t147: S = -t79;
-        let t148: S = t3 * t147;
-        let t149: S = t140 + t140;
-        let t150: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t149;
-        let t151: S = t135 + t150;
-        let t152: S = t148 + t151;
-        let t153: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t152;
-        let t154: S = t133 + t153;
+        let t154: S = S::constant(0.008333333333333333)
+            * (t3 * t127 + (t3 * -t7 + S::constant(2.0) * (t124 + t124)))
+            + S::constant(0.008333333333333333)
+                * (t3 * t147 + (t3 * t134 + S::constant(2.0) * (t140 + t140)));
         let t155: S = t41 + t85;
-        let t158: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t16;
-        let t162: S = t16 + t16;
-        let t163: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t162;
-        let t164: S = t5 + t163;
-        let t165: S = t31 + t164;
-        let t166: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t165;
-        let t167: S = t18 + t18;
-        let t168: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t167;
-        let t169: S = t7 + t168;
-        let t170: S = t33 + t169;
-        let t171: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t170;
-        let t184: S = t64 + t64;
-        let t185: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t184;
-        let t186: S = t55 + t185;
-        let t187: S = t77 + t186;
-        let t188: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t187;
-        let t189: S = t166 + t188;
-        let t190: S = t66 + t66;
-        let t191: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t190;
-        let t192: S = t57 + t191;
-        let t193: S = t79 + t192;
-        let t194: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t193;
-        let t195: S = t171 + t194;
-        let t196: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t123;
-        let t197: S = t3 * t196;
-        let t198: S = t3 * t158;
-        let t203: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t127;
-        let t204: S = t3 * t203;
-        let t205: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t31;
-        let t206: S = t3 * t205;
-        let t207: S = t197 + t197;
-        let t208: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t207;
-        let t209: S = t204 + t208;
-        let t210: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t209;
-        let t211: S = t198 + t198;
-        let t212: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t211;
-        let t213: S = t206 + t212;
-        let t214: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t213;
-        let t217: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t134;
-        let t218: S = t3 * t217;
-        let t219: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t55;
-        let t220: S = t3 * t219;
-        let t226: S = t139 * <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001);
-        let t227: S = t3 * t226;
-        let t228: S = t64 * <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001);
-        let t229: S = t3 * t228;
-        let t239: S = t147 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t240: S = t3 * t239;
-        let t241: S = t77 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t242: S = t3 * t241;
-        let t243: S = t227 + t227;
-        let t244: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t243;
-        let t245: S = t218 + t244;
-        let t246: S = t240 + t245;
-        let t247: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t246;
-        let t248: S = t210 + t247;
-        let t249: S = t229 + t229;
-        let t250: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t249;
-        let t251: S = t220 + t250;
-        let t252: S = t242 + t251;
-        let t253: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t252;
-        let t254: S = t214 + t253;
+        let t189: S = S::constant(0.008333333333333333)
+            * (t31 + (t5 + S::constant(2.0) * (t16 + t16)))
+            + S::constant(0.008333333333333333)
+                * (t77 + (t55 + S::constant(2.0) * (t64 + t64)));
+        let t195: S = S::constant(0.008333333333333333)
+            * (t33 + (t7 + S::constant(2.0) * (t18 + t18)))
+            + S::constant(0.008333333333333333)
+                * (t79 + (t57 + S::constant(2.0) * (t66 + t66)));
+        let t197: S = t3 * (S::constant(0.025) * t123);
+        let t198: S = t3 * (S::constant(0.025) * t16);
+        let t227: S = t3 * (t139 * S::constant(0.07500000000000001));
+        let t229: S = t3 * (t64 * S::constant(0.07500000000000001));
+        let t248: S = S::constant(0.008333333333333333)
+            * (t3 * (S::constant(0.05) * t127) + S::constant(2.0) * (t197 + t197))
+            + S::constant(0.008333333333333333)
+                * (t3 * (t147 * S::constant(0.1))
+                    + (t3 * (S::constant(0.05) * t134)
+                        + S::constant(2.0) * (t227 + t227)));
+        let t254: S = S::constant(0.008333333333333333)
+            * (t3 * (S::constant(0.05) * t31) + S::constant(2.0) * (t198 + t198))
+            + S::constant(0.008333333333333333)
+                * (t3 * (t77 * S::constant(0.1))
+                    + (t3 * (S::constant(0.05) * t55)
+                        + S::constant(2.0) * (t229 + t229)));
         ([t86, t92, t93], [t154, t155, t189, t248, t195, t254])
     }
     ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
@@ -652,8 +469,8 @@ impl ObstacleUnicycle {
         x: &[S; 3usize],
         p: &[S; 0usize],
     ) -> ([S; 2usize], [S; 0usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
+        let t0: S = x[0];
+        let t1: S = x[1];
         ([t0, t1], [])
     }
     /// The observed quantities alone (what the objective needs).
@@ -663,8 +480,8 @@ impl ObstacleUnicycle {
         x: &[S; 3usize],
         p: &[S; 0usize],
     ) -> [S; 2usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
+        let t0: S = x[0];
+        let t1: S = x[1];
         [t0, t1]
     }
 }
@@ -823,9 +640,9 @@ for ObstacleUnicycleKernels<T> {
             finite_model = finite_model & finite(&next) & finite(&obs)
                 & finite(&obs_jac);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             let mut h = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
@@ -854,17 +671,13 @@ for ObstacleUnicycleKernels<T> {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
         }
         for j in 0..3usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
         }
         if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -881,4020 +694,1043 @@ for ObstacleUnicycleKernels<T> {
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         {
-            let c0: T = moves[0usize][0usize];
-            let c1: T = moves[0usize][1usize];
-            let c2: T = moves[1usize][0usize];
-            let c3: T = moves[1usize][1usize];
-            let c4: T = moves[2usize][0usize];
-            let c5: T = moves[2usize][1usize];
-            let c6: T = uref[0usize];
-            let c7: T = uref[1usize];
-            let c8: T = uprev[0usize];
-            let c9: T = uprev[1usize];
-            let c13: T = c6 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c15: T = c8 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c16: T = c13 + c15;
-            let c17: T = c7 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c18: T = c9 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c19: T = c17 + c18;
-            let c21: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.4);
-            let c22: T = c16 + c21;
-            let c23: T = c2 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c24: T = c22 + c23;
-            let c25: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.4);
-            let c26: T = c19 + c25;
-            let c27: T = c3 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c28: T = c26 + c27;
-            let c29: T = c0 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c30: T = c13 + c29;
-            let c31: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.4);
-            let c32: T = c30 + c31;
-            let c33: T = c4 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c34: T = c32 + c33;
-            let c35: T = c1 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c36: T = c17 + c35;
-            let c37: T = c3 * <T as ::mpc_runtime::Scalar>::constant(0.4);
-            let c38: T = c36 + c37;
-            let c39: T = c5 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c40: T = c38 + c39;
-            let c41: T = c13 + c23;
-            let c42: T = c4
-                * <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004);
-            let c43: T = c41 + c42;
-            let c44: T = c17 + c27;
-            let c45: T = c5
-                * <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004);
-            let c46: T = c44 + c45;
-            let c50: T = self.jac[0usize][2usize];
-            let c51: T = self.jac[0usize][3usize];
-            let c52: T = self.jac[0usize][4usize];
-            let c53: T = self.jac[0usize][5usize];
-            let c55: T = self.obs[0usize][0usize];
-            let c56: T = self.obs[0usize][1usize];
-            let c57: T = reference.track[0usize][0usize];
-            let c58: T = reference.track[0usize][1usize];
-            let c59: T = self.pen0_h[0usize][0usize];
-            let c60: T = self.pen0_h[0usize][1usize];
-            let c61: T = self.pen0_h[0usize][2usize];
-            let c62: T = self.pen0_g[0usize][0usize];
-            let c63: T = self.pen0_g[0usize][1usize];
-            let c72: T = c55 - c57;
-            let c74: T = c50 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-            let c75: T = c72 * c74;
-            let c76: T = c24 + c75;
+            let c0: T = moves[0][0];
+            let c1: T = moves[0][1];
+            let c2: T = moves[1][0];
+            let c3: T = moves[1][1];
+            let c4: T = moves[2][0];
+            let c5: T = moves[2][1];
+            let c13: T = uref[0] * T::constant(-0.2);
+            let c17: T = uref[1] * T::constant(-0.2);
+            let c23: T = c2 * T::constant(-0.1);
+            let c27: T = c3 * T::constant(-0.1);
+            let c50: T = self.jac[0][2];
+            let c51: T = self.jac[0][3];
+            let c52: T = self.jac[0][4];
+            let c53: T = self.jac[0][5];
+            let c59: T = self.pen0_h[0][0];
+            let c60: T = self.pen0_h[0][1];
+            let c61: T = self.pen0_h[0][2];
+            let c62: T = self.pen0_g[0][0];
+            let c63: T = self.pen0_g[0][1];
+            let c72: T = self.obs[0][0] - reference.track[0][0];
+            let c74: T = c50 * T::constant(10.0);
             let c77: T = c50 * c74;
-            let c78: T = <T as ::mpc_runtime::Scalar>::constant(0.4) + c77;
-            let c79: T = c51 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-            let c80: T = c72 * c79;
-            let c81: T = c28 + c80;
-            let c82: T = c50 * c79;
-            let c83: T = c51 * c79;
-            let c84: T = <T as ::mpc_runtime::Scalar>::constant(0.4) + c83;
-            let c85: T = c56 - c58;
-            let c86: T = c52 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-            let c87: T = c85 * c86;
-            let c88: T = c76 + c87;
+            let c79: T = c51 * T::constant(10.0);
+            let c85: T = self.obs[0][1] - reference.track[0][1];
+            let c86: T = c52 * T::constant(10.0);
             let c89: T = c52 * c86;
-            let c90: T = c78 + c89;
-            let c91: T = c53 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-            let c92: T = c85 * c91;
-            let c93: T = c81 + c92;
-            let c94: T = c52 * c91;
-            let c95: T = c82 + c94;
-            let c96: T = c53 * c91;
-            let c97: T = c84 + c96;
-            let c98: T = c50 * c59;
-            let c99: T = c52 * c60;
-            let c100: T = c98 + c99;
-            let c101: T = c51 * c59;
-            let c102: T = c53 * c60;
-            let c103: T = c101 + c102;
-            let c104: T = c50 * c60;
-            let c105: T = c52 * c61;
-            let c106: T = c104 + c105;
-            let c107: T = c51 * c60;
-            let c108: T = c53 * c61;
-            let c109: T = c107 + c108;
-            let c110: T = c50 * c62;
-            let c111: T = c88 + c110;
-            let c112: T = c52 * c63;
-            let c113: T = c111 + c112;
-            let c114: T = c50 * c100;
-            let c115: T = c90 + c114;
-            let c116: T = c52 * c106;
-            let c117: T = c115 + c116;
-            let c118: T = c51 * c62;
-            let c119: T = c93 + c118;
-            let c120: T = c53 * c63;
-            let c121: T = c119 + c120;
-            let c122: T = c51 * c100;
-            let c123: T = c95 + c122;
-            let c124: T = c53 * c106;
-            let c125: T = c123 + c124;
-            let c126: T = c51 * c103;
-            let c127: T = c97 + c126;
-            let c128: T = c53 * c109;
-            let c129: T = c127 + c128;
-            let c130: T = self.jac[1usize][0usize];
-            let c131: T = self.jac[1usize][1usize];
-            let c132: T = self.jac[1usize][2usize];
-            let c133: T = self.jac[1usize][3usize];
-            let c134: T = self.jac[1usize][4usize];
-            let c135: T = self.jac[1usize][5usize];
-            let c136: T = self.obs[1usize][0usize];
-            let c137: T = self.obs[1usize][1usize];
-            let c138: T = reference.track[1usize][0usize];
-            let c139: T = reference.track[1usize][1usize];
-            let c140: T = self.pen0_h[1usize][0usize];
-            let c141: T = self.pen0_h[1usize][1usize];
-            let c142: T = self.pen0_h[1usize][2usize];
-            let c143: T = self.pen0_g[1usize][0usize];
-            let c144: T = self.pen0_g[1usize][1usize];
-            let c145: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c130;
-            let c146: T = c51 + c145;
-            let c147: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c131;
-            let c148: T = c53 + c147;
-            let c163: T = c136 - c138;
-            let c164: T = c74 * c163;
-            let c165: T = c113 + c164;
-            let c166: T = c77 + c117;
-            let c167: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c146;
-            let c168: T = c163 * c167;
-            let c169: T = c121 + c168;
-            let c170: T = c50 * c167;
-            let c171: T = c125 + c170;
-            let c172: T = c146 * c167;
-            let c173: T = c129 + c172;
-            let c174: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c132;
-            let c175: T = c163 * c174;
-            let c176: T = c34 + c175;
+            let c91: T = c53 * T::constant(10.0);
+            let c100: T = c50 * c59 + c52 * c60;
+            let c106: T = c50 * c60 + c52 * c61;
+            let c132: T = self.jac[1][2];
+            let c133: T = self.jac[1][3];
+            let c134: T = self.jac[1][4];
+            let c135: T = self.jac[1][5];
+            let c140: T = self.pen0_h[1][0];
+            let c141: T = self.pen0_h[1][1];
+            let c142: T = self.pen0_h[1][2];
+            let c143: T = self.pen0_g[1][0];
+            let c144: T = self.pen0_g[1][1];
+            let c146: T = c51 + T::constant(0.1) * self.jac[1][0];
+            let c148: T = c53 + T::constant(0.1) * self.jac[1][1];
+            let c163: T = self.obs[1][0] - reference.track[1][0];
+            let c167: T = T::constant(10.0) * c146;
+            let c174: T = T::constant(10.0) * c132;
             let c177: T = c50 * c174;
-            let c178: T = <T as ::mpc_runtime::Scalar>::constant(-0.1) + c177;
-            let c179: T = c146 * c174;
             let c180: T = c132 * c174;
-            let c181: T = <T as ::mpc_runtime::Scalar>::constant(0.4) + c180;
-            let c182: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c133;
-            let c183: T = c163 * c182;
-            let c184: T = c40 + c183;
-            let c185: T = c50 * c182;
-            let c186: T = c146 * c182;
-            let c187: T = <T as ::mpc_runtime::Scalar>::constant(-0.1) + c186;
-            let c188: T = c132 * c182;
-            let c189: T = c133 * c182;
-            let c190: T = <T as ::mpc_runtime::Scalar>::constant(0.4) + c189;
-            let c191: T = c137 - c139;
-            let c192: T = c86 * c191;
-            let c193: T = c165 + c192;
-            let c194: T = c89 + c166;
-            let c195: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c148;
-            let c196: T = c191 * c195;
-            let c197: T = c169 + c196;
-            let c198: T = c52 * c195;
-            let c199: T = c171 + c198;
-            let c200: T = c148 * c195;
-            let c201: T = c173 + c200;
-            let c202: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c134;
-            let c203: T = c191 * c202;
-            let c204: T = c176 + c203;
+            let c182: T = T::constant(10.0) * c133;
+            let c191: T = self.obs[1][1] - reference.track[1][1];
+            let c195: T = T::constant(10.0) * c148;
+            let c202: T = T::constant(10.0) * c134;
             let c205: T = c52 * c202;
-            let c206: T = c178 + c205;
-            let c207: T = c148 * c202;
-            let c208: T = c179 + c207;
             let c209: T = c134 * c202;
-            let c210: T = c181 + c209;
-            let c211: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c135;
-            let c212: T = c191 * c211;
-            let c213: T = c184 + c212;
-            let c214: T = c52 * c211;
-            let c215: T = c185 + c214;
-            let c216: T = c148 * c211;
-            let c217: T = c187 + c216;
-            let c218: T = c134 * c211;
-            let c219: T = c188 + c218;
-            let c220: T = c135 * c211;
-            let c221: T = c190 + c220;
-            let c222: T = c50 * c140;
-            let c223: T = c52 * c141;
-            let c224: T = c222 + c223;
-            let c225: T = c140 * c146;
-            let c226: T = c141 * c148;
-            let c227: T = c225 + c226;
-            let c228: T = c132 * c140;
-            let c229: T = c134 * c141;
-            let c230: T = c228 + c229;
-            let c231: T = c133 * c140;
-            let c232: T = c135 * c141;
-            let c233: T = c231 + c232;
-            let c234: T = c50 * c141;
-            let c235: T = c52 * c142;
-            let c236: T = c234 + c235;
-            let c237: T = c141 * c146;
-            let c238: T = c142 * c148;
-            let c239: T = c237 + c238;
-            let c240: T = c132 * c141;
-            let c241: T = c134 * c142;
-            let c242: T = c240 + c241;
-            let c243: T = c133 * c141;
-            let c244: T = c135 * c142;
-            let c245: T = c243 + c244;
-            let c246: T = c50 * c143;
-            let c247: T = c193 + c246;
-            let c248: T = c52 * c144;
-            let c249: T = c247 + c248;
-            let c250: T = c50 * c224;
-            let c251: T = c194 + c250;
-            let c252: T = c52 * c236;
-            let c253: T = c251 + c252;
-            let c254: T = c143 * c146;
-            let c255: T = c197 + c254;
-            let c256: T = c144 * c148;
-            let c257: T = c255 + c256;
-            let c258: T = c146 * c224;
-            let c259: T = c199 + c258;
-            let c260: T = c148 * c236;
-            let c261: T = c259 + c260;
-            let c262: T = c146 * c227;
-            let c263: T = c201 + c262;
-            let c264: T = c148 * c239;
-            let c265: T = c263 + c264;
-            let c266: T = c132 * c143;
-            let c267: T = c204 + c266;
-            let c268: T = c134 * c144;
-            let c269: T = c267 + c268;
-            let c270: T = c132 * c224;
-            let c271: T = c206 + c270;
-            let c272: T = c134 * c236;
-            let c273: T = c271 + c272;
-            let c274: T = c132 * c227;
-            let c275: T = c208 + c274;
-            let c276: T = c134 * c239;
-            let c277: T = c275 + c276;
-            let c278: T = c132 * c230;
-            let c279: T = c210 + c278;
-            let c280: T = c134 * c242;
-            let c281: T = c279 + c280;
-            let c282: T = c133 * c143;
-            let c283: T = c213 + c282;
-            let c284: T = c135 * c144;
-            let c285: T = c283 + c284;
-            let c286: T = c133 * c224;
-            let c287: T = c215 + c286;
-            let c288: T = c135 * c236;
-            let c289: T = c287 + c288;
-            let c290: T = c133 * c227;
-            let c291: T = c217 + c290;
-            let c292: T = c135 * c239;
-            let c293: T = c291 + c292;
-            let c294: T = c133 * c230;
-            let c295: T = c219 + c294;
-            let c296: T = c135 * c242;
-            let c297: T = c295 + c296;
-            let c298: T = c133 * c233;
-            let c299: T = c221 + c298;
-            let c300: T = c135 * c245;
-            let c301: T = c299 + c300;
-            let c302: T = self.jac[2usize][0usize];
-            let c303: T = self.jac[2usize][1usize];
-            let c304: T = self.jac[2usize][2usize];
-            let c305: T = self.jac[2usize][3usize];
-            let c306: T = self.jac[2usize][4usize];
-            let c307: T = self.jac[2usize][5usize];
-            let c308: T = self.obs[2usize][0usize];
-            let c309: T = self.obs[2usize][1usize];
-            let c310: T = reference.track[2usize][0usize];
-            let c311: T = reference.track[2usize][1usize];
-            let c312: T = self.pen0_h[2usize][0usize];
-            let c313: T = self.pen0_h[2usize][1usize];
-            let c314: T = self.pen0_h[2usize][2usize];
-            let c315: T = self.pen0_g[2usize][0usize];
-            let c316: T = self.pen0_g[2usize][1usize];
-            let c317: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c302;
+            let c211: T = T::constant(10.0) * c135;
+            let c224: T = c50 * c140 + c52 * c141;
+            let c227: T = c140 * c146 + c141 * c148;
+            let c230: T = c132 * c140 + c134 * c141;
+            let c236: T = c50 * c141 + c52 * c142;
+            let c239: T = c141 * c146 + c142 * c148;
+            let c242: T = c132 * c141 + c134 * c142;
+            let c304: T = self.jac[2][2];
+            let c305: T = self.jac[2][3];
+            let c306: T = self.jac[2][4];
+            let c307: T = self.jac[2][5];
+            let c312: T = self.pen0_h[2][0];
+            let c313: T = self.pen0_h[2][1];
+            let c314: T = self.pen0_h[2][2];
+            let c315: T = self.pen0_g[2][0];
+            let c316: T = self.pen0_g[2][1];
+            let c317: T = T::constant(0.1) * self.jac[2][0];
             let c318: T = c146 + c317;
             let c319: T = c133 + c317;
-            let c320: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c303;
+            let c320: T = T::constant(0.1) * self.jac[2][1];
             let c321: T = c148 + c320;
             let c322: T = c135 + c320;
-            let c343: T = c308 - c310;
-            let c344: T = c74 * c343;
-            let c345: T = c249 + c344;
-            let c346: T = c77 + c253;
-            let c347: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c318;
-            let c348: T = c343 * c347;
-            let c349: T = c257 + c348;
-            let c350: T = c50 * c347;
-            let c351: T = c261 + c350;
-            let c352: T = c318 * c347;
-            let c353: T = c265 + c352;
-            let c354: T = c174 * c343;
-            let c355: T = c269 + c354;
-            let c356: T = c177 + c273;
-            let c357: T = c174 * c318;
-            let c358: T = c277 + c357;
-            let c359: T = c180 + c281;
-            let c360: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c319;
-            let c361: T = c343 * c360;
-            let c362: T = c285 + c361;
-            let c363: T = c50 * c360;
-            let c364: T = c289 + c363;
-            let c365: T = c318 * c360;
-            let c366: T = c293 + c365;
-            let c367: T = c132 * c360;
-            let c368: T = c297 + c367;
-            let c369: T = c319 * c360;
-            let c370: T = c301 + c369;
-            let c371: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c304;
-            let c372: T = c343 * c371;
-            let c373: T = c43 + c372;
-            let c374: T = c50 * c371;
-            let c375: T = c318 * c371;
-            let c376: T = c132 * c371;
-            let c377: T = <T as ::mpc_runtime::Scalar>::constant(-0.1) + c376;
-            let c378: T = c319 * c371;
-            let c379: T = c304 * c371;
-            let c380: T = <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004)
-                + c379;
-            let c381: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c305;
-            let c382: T = c343 * c381;
-            let c383: T = c46 + c382;
-            let c384: T = c50 * c381;
-            let c385: T = c318 * c381;
-            let c386: T = c132 * c381;
-            let c387: T = c319 * c381;
-            let c388: T = <T as ::mpc_runtime::Scalar>::constant(-0.1) + c387;
-            let c389: T = c304 * c381;
-            let c390: T = c305 * c381;
-            let c391: T = <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004)
-                + c390;
-            let c392: T = c309 - c311;
-            let c393: T = c86 * c392;
-            let c394: T = c345 + c393;
-            let c395: T = c89 + c346;
-            let c396: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c321;
-            let c397: T = c392 * c396;
-            let c398: T = c349 + c397;
-            let c399: T = c52 * c396;
-            let c400: T = c351 + c399;
-            let c401: T = c321 * c396;
-            let c402: T = c353 + c401;
-            let c403: T = c202 * c392;
-            let c404: T = c355 + c403;
-            let c405: T = c205 + c356;
-            let c406: T = c202 * c321;
-            let c407: T = c358 + c406;
-            let c408: T = c209 + c359;
-            let c409: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c322;
-            let c410: T = c392 * c409;
-            let c411: T = c362 + c410;
-            let c412: T = c52 * c409;
-            let c413: T = c364 + c412;
-            let c414: T = c321 * c409;
-            let c415: T = c366 + c414;
-            let c416: T = c134 * c409;
-            let c417: T = c368 + c416;
-            let c418: T = c322 * c409;
-            let c419: T = c370 + c418;
-            let c420: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c306;
-            let c421: T = c392 * c420;
-            let c422: T = c373 + c421;
-            let c423: T = c52 * c420;
-            let c424: T = c374 + c423;
-            let c425: T = c321 * c420;
-            let c426: T = c375 + c425;
-            let c427: T = c134 * c420;
-            let c428: T = c377 + c427;
-            let c429: T = c322 * c420;
-            let c430: T = c378 + c429;
-            let c431: T = c306 * c420;
-            let c432: T = c380 + c431;
-            let c433: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c307;
-            let c434: T = c392 * c433;
-            let c435: T = c383 + c434;
-            let c436: T = c52 * c433;
-            let c437: T = c384 + c436;
-            let c438: T = c321 * c433;
-            let c439: T = c385 + c438;
-            let c440: T = c134 * c433;
-            let c441: T = c386 + c440;
-            let c442: T = c322 * c433;
-            let c443: T = c388 + c442;
-            let c444: T = c306 * c433;
-            let c445: T = c389 + c444;
-            let c446: T = c307 * c433;
-            let c447: T = c391 + c446;
-            let c448: T = c50 * c312;
-            let c449: T = c52 * c313;
-            let c450: T = c448 + c449;
-            let c451: T = c312 * c318;
-            let c452: T = c313 * c321;
-            let c453: T = c451 + c452;
-            let c454: T = c132 * c312;
-            let c455: T = c134 * c313;
-            let c456: T = c454 + c455;
-            let c457: T = c312 * c319;
-            let c458: T = c313 * c322;
-            let c459: T = c457 + c458;
-            let c460: T = c304 * c312;
-            let c461: T = c306 * c313;
-            let c462: T = c460 + c461;
-            let c463: T = c305 * c312;
-            let c464: T = c307 * c313;
-            let c465: T = c463 + c464;
-            let c466: T = c50 * c313;
-            let c467: T = c52 * c314;
-            let c468: T = c466 + c467;
-            let c469: T = c313 * c318;
-            let c470: T = c314 * c321;
-            let c471: T = c469 + c470;
-            let c472: T = c132 * c313;
-            let c473: T = c134 * c314;
-            let c474: T = c472 + c473;
-            let c475: T = c313 * c319;
-            let c476: T = c314 * c322;
-            let c477: T = c475 + c476;
-            let c478: T = c304 * c313;
-            let c479: T = c306 * c314;
-            let c480: T = c478 + c479;
-            let c481: T = c305 * c313;
-            let c482: T = c307 * c314;
-            let c483: T = c481 + c482;
-            let c484: T = c50 * c315;
-            let c485: T = c394 + c484;
-            let c486: T = c52 * c316;
-            let c487: T = c485 + c486;
-            let c488: T = c50 * c450;
-            let c489: T = c395 + c488;
-            let c490: T = c52 * c468;
-            let c491: T = c489 + c490;
-            let c492: T = c315 * c318;
-            let c493: T = c398 + c492;
-            let c494: T = c316 * c321;
-            let c495: T = c493 + c494;
-            let c496: T = c318 * c450;
-            let c497: T = c400 + c496;
-            let c498: T = c321 * c468;
-            let c499: T = c497 + c498;
-            let c500: T = c318 * c453;
-            let c501: T = c402 + c500;
-            let c502: T = c321 * c471;
-            let c503: T = c501 + c502;
-            let c504: T = c132 * c315;
-            let c505: T = c404 + c504;
-            let c506: T = c134 * c316;
-            let c507: T = c505 + c506;
-            let c508: T = c132 * c450;
-            let c509: T = c405 + c508;
-            let c510: T = c134 * c468;
-            let c511: T = c509 + c510;
-            let c512: T = c132 * c453;
-            let c513: T = c407 + c512;
-            let c514: T = c134 * c471;
-            let c515: T = c513 + c514;
-            let c516: T = c132 * c456;
-            let c517: T = c408 + c516;
-            let c518: T = c134 * c474;
-            let c519: T = c517 + c518;
-            let c520: T = c315 * c319;
-            let c521: T = c411 + c520;
-            let c522: T = c316 * c322;
-            let c523: T = c521 + c522;
-            let c524: T = c319 * c450;
-            let c525: T = c413 + c524;
-            let c526: T = c322 * c468;
-            let c527: T = c525 + c526;
-            let c528: T = c319 * c453;
-            let c529: T = c415 + c528;
-            let c530: T = c322 * c471;
-            let c531: T = c529 + c530;
-            let c532: T = c319 * c456;
-            let c533: T = c417 + c532;
-            let c534: T = c322 * c474;
-            let c535: T = c533 + c534;
-            let c536: T = c319 * c459;
-            let c537: T = c419 + c536;
-            let c538: T = c322 * c477;
-            let c539: T = c537 + c538;
-            let c540: T = c304 * c315;
-            let c541: T = c422 + c540;
-            let c542: T = c306 * c316;
-            let c543: T = c541 + c542;
-            let c544: T = c304 * c450;
-            let c545: T = c424 + c544;
-            let c546: T = c306 * c468;
-            let c547: T = c545 + c546;
-            let c548: T = c304 * c453;
-            let c549: T = c426 + c548;
-            let c550: T = c306 * c471;
-            let c551: T = c549 + c550;
-            let c552: T = c304 * c456;
-            let c553: T = c428 + c552;
-            let c554: T = c306 * c474;
-            let c555: T = c553 + c554;
-            let c556: T = c304 * c459;
-            let c557: T = c430 + c556;
-            let c558: T = c306 * c477;
-            let c559: T = c557 + c558;
-            let c560: T = c304 * c462;
-            let c561: T = c432 + c560;
-            let c562: T = c306 * c480;
-            let c563: T = c561 + c562;
-            let c564: T = c305 * c315;
-            let c565: T = c435 + c564;
-            let c566: T = c307 * c316;
-            let c567: T = c565 + c566;
-            let c568: T = c305 * c450;
-            let c569: T = c437 + c568;
-            let c570: T = c307 * c468;
-            let c571: T = c569 + c570;
-            let c572: T = c305 * c453;
-            let c573: T = c439 + c572;
-            let c574: T = c307 * c471;
-            let c575: T = c573 + c574;
-            let c576: T = c305 * c456;
-            let c577: T = c441 + c576;
-            let c578: T = c307 * c474;
-            let c579: T = c577 + c578;
-            let c580: T = c305 * c459;
-            let c581: T = c443 + c580;
-            let c582: T = c307 * c477;
-            let c583: T = c581 + c582;
-            let c584: T = c305 * c462;
-            let c585: T = c445 + c584;
-            let c586: T = c307 * c480;
-            let c587: T = c585 + c586;
-            let c588: T = c305 * c465;
-            let c589: T = c447 + c588;
-            let c590: T = c307 * c483;
-            let c591: T = c589 + c590;
-            let c592: T = self.jac[3usize][0usize];
-            let c593: T = self.jac[3usize][1usize];
-            let c594: T = self.jac[3usize][2usize];
-            let c595: T = self.jac[3usize][3usize];
-            let c596: T = self.jac[3usize][4usize];
-            let c597: T = self.jac[3usize][5usize];
-            let c598: T = self.obs[3usize][0usize];
-            let c599: T = self.obs[3usize][1usize];
-            let c600: T = reference.track[3usize][0usize];
-            let c601: T = reference.track[3usize][1usize];
-            let c602: T = self.pen0_h[3usize][0usize];
-            let c603: T = self.pen0_h[3usize][1usize];
-            let c604: T = self.pen0_h[3usize][2usize];
-            let c605: T = self.pen0_g[3usize][0usize];
-            let c606: T = self.pen0_g[3usize][1usize];
-            let c607: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c592;
+            let c343: T = self.obs[2][0] - reference.track[2][0];
+            let c347: T = T::constant(10.0) * c318;
+            let c360: T = T::constant(10.0) * c319;
+            let c371: T = T::constant(10.0) * c304;
+            let c381: T = T::constant(10.0) * c305;
+            let c392: T = self.obs[2][1] - reference.track[2][1];
+            let c396: T = T::constant(10.0) * c321;
+            let c409: T = T::constant(10.0) * c322;
+            let c420: T = T::constant(10.0) * c306;
+            let c433: T = T::constant(10.0) * c307;
+            let c450: T = c50 * c312 + c52 * c313;
+            let c453: T = c312 * c318 + c313 * c321;
+            let c456: T = c132 * c312 + c134 * c313;
+            let c459: T = c312 * c319 + c313 * c322;
+            let c462: T = c304 * c312 + c306 * c313;
+            let c468: T = c50 * c313 + c52 * c314;
+            let c471: T = c313 * c318 + c314 * c321;
+            let c474: T = c132 * c313 + c134 * c314;
+            let c477: T = c313 * c319 + c314 * c322;
+            let c480: T = c304 * c313 + c306 * c314;
+            let c602: T = self.pen0_h[3][0];
+            let c603: T = self.pen0_h[3][1];
+            let c604: T = self.pen0_h[3][2];
+            let c605: T = self.pen0_g[3][0];
+            let c606: T = self.pen0_g[3][1];
+            let c607: T = T::constant(0.1) * self.jac[3][0];
             let c608: T = c318 + c607;
             let c609: T = c319 + c607;
-            let c610: T = c304 + c594;
-            let c611: T = c305 + c607;
-            let c612: T = c595 + c611;
-            let c613: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c593;
+            let c610: T = c304 + self.jac[3][2];
+            let c612: T = self.jac[3][3] + (c305 + c607);
+            let c613: T = T::constant(0.1) * self.jac[3][1];
             let c614: T = c321 + c613;
             let c615: T = c322 + c613;
-            let c616: T = c306 + c596;
-            let c617: T = c307 + c613;
-            let c618: T = c597 + c617;
-            let c640: T = c598 - c600;
-            let c641: T = c74 * c640;
-            let c642: T = c487 + c641;
-            let c643: T = c77 + c491;
-            let c644: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c608;
-            let c645: T = c640 * c644;
-            let c646: T = c495 + c645;
-            let c647: T = c50 * c644;
-            let c648: T = c499 + c647;
-            let c649: T = c608 * c644;
-            let c650: T = c503 + c649;
-            let c651: T = c174 * c640;
-            let c652: T = c507 + c651;
-            let c653: T = c177 + c511;
-            let c654: T = c174 * c608;
-            let c655: T = c515 + c654;
-            let c656: T = c180 + c519;
-            let c657: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c609;
-            let c658: T = c640 * c657;
-            let c659: T = c523 + c658;
-            let c660: T = c50 * c657;
-            let c661: T = c527 + c660;
-            let c662: T = c608 * c657;
-            let c663: T = c531 + c662;
-            let c664: T = c132 * c657;
-            let c665: T = c535 + c664;
-            let c666: T = c609 * c657;
-            let c667: T = c539 + c666;
-            let c668: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c610;
-            let c669: T = c640 * c668;
-            let c670: T = c543 + c669;
-            let c671: T = c50 * c668;
-            let c672: T = c547 + c671;
-            let c673: T = c608 * c668;
-            let c674: T = c551 + c673;
-            let c675: T = c132 * c668;
-            let c676: T = c555 + c675;
-            let c677: T = c609 * c668;
-            let c678: T = c559 + c677;
-            let c679: T = c610 * c668;
-            let c680: T = c563 + c679;
-            let c681: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c612;
-            let c682: T = c640 * c681;
-            let c683: T = c567 + c682;
-            let c684: T = c50 * c681;
-            let c685: T = c571 + c684;
-            let c686: T = c608 * c681;
-            let c687: T = c575 + c686;
-            let c688: T = c132 * c681;
-            let c689: T = c579 + c688;
-            let c690: T = c609 * c681;
-            let c691: T = c583 + c690;
-            let c692: T = c610 * c681;
-            let c693: T = c587 + c692;
-            let c694: T = c612 * c681;
-            let c695: T = c591 + c694;
-            let c696: T = c599 - c601;
-            let c697: T = c86 * c696;
-            let c698: T = c642 + c697;
-            let c699: T = c89 + c643;
-            let c700: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c614;
-            let c701: T = c696 * c700;
-            let c702: T = c646 + c701;
-            let c703: T = c52 * c700;
-            let c704: T = c648 + c703;
-            let c705: T = c614 * c700;
-            let c706: T = c650 + c705;
-            let c707: T = c202 * c696;
-            let c708: T = c652 + c707;
-            let c709: T = c205 + c653;
-            let c710: T = c202 * c614;
-            let c711: T = c655 + c710;
-            let c712: T = c209 + c656;
-            let c713: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c615;
-            let c714: T = c696 * c713;
-            let c715: T = c659 + c714;
-            let c716: T = c52 * c713;
-            let c717: T = c661 + c716;
-            let c718: T = c614 * c713;
-            let c719: T = c663 + c718;
-            let c720: T = c134 * c713;
-            let c721: T = c665 + c720;
-            let c722: T = c615 * c713;
-            let c723: T = c667 + c722;
-            let c724: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c616;
-            let c725: T = c696 * c724;
-            let c726: T = c670 + c725;
-            let c727: T = c52 * c724;
-            let c728: T = c672 + c727;
-            let c729: T = c614 * c724;
-            let c730: T = c674 + c729;
-            let c731: T = c134 * c724;
-            let c732: T = c676 + c731;
-            let c733: T = c615 * c724;
-            let c734: T = c678 + c733;
-            let c735: T = c616 * c724;
-            let c736: T = c680 + c735;
-            let c737: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c618;
-            let c738: T = c696 * c737;
-            let c739: T = c683 + c738;
-            let c740: T = c52 * c737;
-            let c741: T = c685 + c740;
-            let c742: T = c614 * c737;
-            let c743: T = c687 + c742;
-            let c744: T = c134 * c737;
-            let c745: T = c689 + c744;
-            let c746: T = c615 * c737;
-            let c747: T = c691 + c746;
-            let c748: T = c616 * c737;
-            let c749: T = c693 + c748;
-            let c750: T = c618 * c737;
-            let c751: T = c695 + c750;
-            let c752: T = c50 * c602;
-            let c753: T = c52 * c603;
-            let c754: T = c752 + c753;
-            let c755: T = c602 * c608;
-            let c756: T = c603 * c614;
-            let c757: T = c755 + c756;
-            let c758: T = c132 * c602;
-            let c759: T = c134 * c603;
-            let c760: T = c758 + c759;
-            let c761: T = c602 * c609;
-            let c762: T = c603 * c615;
-            let c763: T = c761 + c762;
-            let c764: T = c602 * c610;
-            let c765: T = c603 * c616;
-            let c766: T = c764 + c765;
-            let c767: T = c602 * c612;
-            let c768: T = c603 * c618;
-            let c769: T = c767 + c768;
-            let c770: T = c50 * c603;
-            let c771: T = c52 * c604;
-            let c772: T = c770 + c771;
-            let c773: T = c603 * c608;
-            let c774: T = c604 * c614;
-            let c775: T = c773 + c774;
-            let c776: T = c132 * c603;
-            let c777: T = c134 * c604;
-            let c778: T = c776 + c777;
-            let c779: T = c603 * c609;
-            let c780: T = c604 * c615;
-            let c781: T = c779 + c780;
-            let c782: T = c603 * c610;
-            let c783: T = c604 * c616;
-            let c784: T = c782 + c783;
-            let c785: T = c603 * c612;
-            let c786: T = c604 * c618;
-            let c787: T = c785 + c786;
-            let c788: T = c50 * c605;
-            let c789: T = c698 + c788;
-            let c790: T = c52 * c606;
-            let c791: T = c789 + c790;
-            let c792: T = c50 * c754;
-            let c793: T = c699 + c792;
-            let c794: T = c52 * c772;
-            let c795: T = c793 + c794;
-            let c796: T = c605 * c608;
-            let c797: T = c702 + c796;
-            let c798: T = c606 * c614;
-            let c799: T = c797 + c798;
-            let c800: T = c608 * c754;
-            let c801: T = c704 + c800;
-            let c802: T = c614 * c772;
-            let c803: T = c801 + c802;
-            let c804: T = c608 * c757;
-            let c805: T = c706 + c804;
-            let c806: T = c614 * c775;
-            let c807: T = c805 + c806;
-            let c808: T = c132 * c605;
-            let c809: T = c708 + c808;
-            let c810: T = c134 * c606;
-            let c811: T = c809 + c810;
-            let c812: T = c132 * c754;
-            let c813: T = c709 + c812;
-            let c814: T = c134 * c772;
-            let c815: T = c813 + c814;
-            let c816: T = c132 * c757;
-            let c817: T = c711 + c816;
-            let c818: T = c134 * c775;
-            let c819: T = c817 + c818;
-            let c820: T = c132 * c760;
-            let c821: T = c712 + c820;
-            let c822: T = c134 * c778;
-            let c823: T = c821 + c822;
-            let c824: T = c605 * c609;
-            let c825: T = c715 + c824;
-            let c826: T = c606 * c615;
-            let c827: T = c825 + c826;
-            let c828: T = c609 * c754;
-            let c829: T = c717 + c828;
-            let c830: T = c615 * c772;
-            let c831: T = c829 + c830;
-            let c832: T = c609 * c757;
-            let c833: T = c719 + c832;
-            let c834: T = c615 * c775;
-            let c835: T = c833 + c834;
-            let c836: T = c609 * c760;
-            let c837: T = c721 + c836;
-            let c838: T = c615 * c778;
-            let c839: T = c837 + c838;
-            let c840: T = c609 * c763;
-            let c841: T = c723 + c840;
-            let c842: T = c615 * c781;
-            let c843: T = c841 + c842;
-            let c844: T = c605 * c610;
-            let c845: T = c726 + c844;
-            let c846: T = c606 * c616;
-            let c847: T = c845 + c846;
-            let c848: T = c610 * c754;
-            let c849: T = c728 + c848;
-            let c850: T = c616 * c772;
-            let c851: T = c849 + c850;
-            let c852: T = c610 * c757;
-            let c853: T = c730 + c852;
-            let c854: T = c616 * c775;
-            let c855: T = c853 + c854;
-            let c856: T = c610 * c760;
-            let c857: T = c732 + c856;
-            let c858: T = c616 * c778;
-            let c859: T = c857 + c858;
-            let c860: T = c610 * c763;
-            let c861: T = c734 + c860;
-            let c862: T = c616 * c781;
-            let c863: T = c861 + c862;
-            let c864: T = c610 * c766;
-            let c865: T = c736 + c864;
-            let c866: T = c616 * c784;
-            let c867: T = c865 + c866;
-            let c868: T = c605 * c612;
-            let c869: T = c739 + c868;
-            let c870: T = c606 * c618;
-            let c871: T = c869 + c870;
-            let c872: T = c612 * c754;
-            let c873: T = c741 + c872;
-            let c874: T = c618 * c772;
-            let c875: T = c873 + c874;
-            let c876: T = c612 * c757;
-            let c877: T = c743 + c876;
-            let c878: T = c618 * c775;
-            let c879: T = c877 + c878;
-            let c880: T = c612 * c760;
-            let c881: T = c745 + c880;
-            let c882: T = c618 * c778;
-            let c883: T = c881 + c882;
-            let c884: T = c612 * c763;
-            let c885: T = c747 + c884;
-            let c886: T = c618 * c781;
-            let c887: T = c885 + c886;
-            let c888: T = c612 * c766;
-            let c889: T = c749 + c888;
-            let c890: T = c618 * c784;
-            let c891: T = c889 + c890;
-            let c892: T = c612 * c769;
-            let c893: T = c751 + c892;
-            let c894: T = c618 * c787;
-            let c895: T = c893 + c894;
-            let c896: T = self.jac[4usize][0usize];
-            let c897: T = self.jac[4usize][1usize];
-            let c898: T = self.jac[4usize][2usize];
-            let c899: T = self.jac[4usize][3usize];
-            let c900: T = self.jac[4usize][4usize];
-            let c901: T = self.jac[4usize][5usize];
-            let c902: T = self.obs[4usize][0usize];
-            let c903: T = self.obs[4usize][1usize];
-            let c904: T = reference.track[4usize][0usize];
-            let c905: T = reference.track[4usize][1usize];
-            let c906: T = self.pen0_h[4usize][0usize];
-            let c907: T = self.pen0_h[4usize][1usize];
-            let c908: T = self.pen0_h[4usize][2usize];
-            let c909: T = self.pen0_g[4usize][0usize];
-            let c910: T = self.pen0_g[4usize][1usize];
-            let c911: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c896;
+            let c616: T = c306 + self.jac[3][4];
+            let c618: T = self.jac[3][5] + (c307 + c613);
+            let c640: T = self.obs[3][0] - reference.track[3][0];
+            let c644: T = T::constant(10.0) * c608;
+            let c657: T = T::constant(10.0) * c609;
+            let c668: T = T::constant(10.0) * c610;
+            let c681: T = T::constant(10.0) * c612;
+            let c696: T = self.obs[3][1] - reference.track[3][1];
+            let c700: T = T::constant(10.0) * c614;
+            let c713: T = T::constant(10.0) * c615;
+            let c724: T = T::constant(10.0) * c616;
+            let c737: T = T::constant(10.0) * c618;
+            let c754: T = c50 * c602 + c52 * c603;
+            let c757: T = c602 * c608 + c603 * c614;
+            let c760: T = c132 * c602 + c134 * c603;
+            let c763: T = c602 * c609 + c603 * c615;
+            let c766: T = c602 * c610 + c603 * c616;
+            let c772: T = c50 * c603 + c52 * c604;
+            let c775: T = c603 * c608 + c604 * c614;
+            let c778: T = c132 * c603 + c134 * c604;
+            let c781: T = c603 * c609 + c604 * c615;
+            let c784: T = c603 * c610 + c604 * c616;
+            let c896: T = self.jac[4][0];
+            let c897: T = self.jac[4][1];
+            let c906: T = self.pen0_h[4][0];
+            let c907: T = self.pen0_h[4][1];
+            let c908: T = self.pen0_h[4][2];
+            let c909: T = self.pen0_g[4][0];
+            let c910: T = self.pen0_g[4][1];
+            let c911: T = T::constant(0.1) * c896;
             let c912: T = c608 + c911;
             let c913: T = c609 + c911;
-            let c914: T = c610 + c898;
-            let c915: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c896;
-            let c916: T = c612 + c915;
-            let c917: T = c899 + c916;
-            let c918: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c897;
+            let c914: T = c610 + self.jac[4][2];
+            let c917: T = self.jac[4][3] + (c612 + T::constant(0.2) * c896);
+            let c918: T = T::constant(0.1) * c897;
             let c919: T = c614 + c918;
             let c920: T = c615 + c918;
-            let c921: T = c616 + c900;
-            let c922: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c897;
-            let c923: T = c618 + c922;
-            let c924: T = c901 + c923;
-            let c945: T = c902 - c904;
-            let c946: T = c74 * c945;
-            let c947: T = c791 + c946;
-            let c948: T = c77 + c795;
-            let c949: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c912;
-            let c950: T = c945 * c949;
-            let c951: T = c799 + c950;
-            let c952: T = c50 * c949;
-            let c953: T = c803 + c952;
-            let c954: T = c912 * c949;
-            let c955: T = c807 + c954;
-            let c956: T = c174 * c945;
-            let c957: T = c811 + c956;
-            let c958: T = c177 + c815;
-            let c959: T = c174 * c912;
-            let c960: T = c819 + c959;
-            let c961: T = c180 + c823;
-            let c962: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c913;
-            let c963: T = c945 * c962;
-            let c964: T = c827 + c963;
-            let c965: T = c50 * c962;
-            let c966: T = c831 + c965;
-            let c967: T = c912 * c962;
-            let c968: T = c835 + c967;
-            let c969: T = c132 * c962;
-            let c970: T = c839 + c969;
-            let c971: T = c913 * c962;
-            let c972: T = c843 + c971;
-            let c973: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c914;
-            let c974: T = c945 * c973;
-            let c975: T = c847 + c974;
-            let c976: T = c50 * c973;
-            let c977: T = c851 + c976;
-            let c978: T = c912 * c973;
-            let c979: T = c855 + c978;
-            let c980: T = c132 * c973;
-            let c981: T = c859 + c980;
-            let c982: T = c913 * c973;
-            let c983: T = c863 + c982;
-            let c984: T = c914 * c973;
-            let c985: T = c867 + c984;
-            let c986: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c917;
-            let c987: T = c945 * c986;
-            let c988: T = c871 + c987;
-            let c989: T = c50 * c986;
-            let c990: T = c875 + c989;
-            let c991: T = c912 * c986;
-            let c992: T = c879 + c991;
-            let c993: T = c132 * c986;
-            let c994: T = c883 + c993;
-            let c995: T = c913 * c986;
-            let c996: T = c887 + c995;
-            let c997: T = c914 * c986;
-            let c998: T = c891 + c997;
-            let c999: T = c917 * c986;
-            let c1000: T = c895 + c999;
-            let c1001: T = c903 - c905;
-            let c1002: T = c86 * c1001;
-            let c1003: T = c947 + c1002;
-            let c1004: T = c89 + c948;
-            let c1005: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c919;
-            let c1006: T = c1001 * c1005;
-            let c1007: T = c951 + c1006;
-            let c1008: T = c52 * c1005;
-            let c1009: T = c953 + c1008;
-            let c1010: T = c919 * c1005;
-            let c1011: T = c955 + c1010;
-            let c1012: T = c202 * c1001;
-            let c1013: T = c957 + c1012;
-            let c1014: T = c205 + c958;
-            let c1015: T = c202 * c919;
-            let c1016: T = c960 + c1015;
-            let c1017: T = c209 + c961;
-            let c1018: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c920;
-            let c1019: T = c1001 * c1018;
-            let c1020: T = c964 + c1019;
-            let c1021: T = c52 * c1018;
-            let c1022: T = c966 + c1021;
-            let c1023: T = c919 * c1018;
-            let c1024: T = c968 + c1023;
-            let c1025: T = c134 * c1018;
-            let c1026: T = c970 + c1025;
-            let c1027: T = c920 * c1018;
-            let c1028: T = c972 + c1027;
-            let c1029: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c921;
-            let c1030: T = c1001 * c1029;
-            let c1031: T = c975 + c1030;
-            let c1032: T = c52 * c1029;
-            let c1033: T = c977 + c1032;
-            let c1034: T = c919 * c1029;
-            let c1035: T = c979 + c1034;
-            let c1036: T = c134 * c1029;
-            let c1037: T = c981 + c1036;
-            let c1038: T = c920 * c1029;
-            let c1039: T = c983 + c1038;
-            let c1040: T = c921 * c1029;
-            let c1041: T = c985 + c1040;
-            let c1042: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c924;
-            let c1043: T = c1001 * c1042;
-            let c1044: T = c988 + c1043;
-            let c1045: T = c52 * c1042;
-            let c1046: T = c990 + c1045;
-            let c1047: T = c919 * c1042;
-            let c1048: T = c992 + c1047;
-            let c1049: T = c134 * c1042;
-            let c1050: T = c994 + c1049;
-            let c1051: T = c920 * c1042;
-            let c1052: T = c996 + c1051;
-            let c1053: T = c921 * c1042;
-            let c1054: T = c998 + c1053;
-            let c1055: T = c924 * c1042;
-            let c1056: T = c1000 + c1055;
-            let c1057: T = c50 * c906;
-            let c1058: T = c52 * c907;
-            let c1059: T = c1057 + c1058;
-            let c1060: T = c906 * c912;
-            let c1061: T = c907 * c919;
-            let c1062: T = c1060 + c1061;
-            let c1063: T = c132 * c906;
-            let c1064: T = c134 * c907;
-            let c1065: T = c1063 + c1064;
-            let c1066: T = c906 * c913;
-            let c1067: T = c907 * c920;
-            let c1068: T = c1066 + c1067;
-            let c1069: T = c906 * c914;
-            let c1070: T = c907 * c921;
-            let c1071: T = c1069 + c1070;
-            let c1072: T = c906 * c917;
-            let c1073: T = c907 * c924;
-            let c1074: T = c1072 + c1073;
-            let c1075: T = c50 * c907;
-            let c1076: T = c52 * c908;
-            let c1077: T = c1075 + c1076;
-            let c1078: T = c907 * c912;
-            let c1079: T = c908 * c919;
-            let c1080: T = c1078 + c1079;
-            let c1081: T = c132 * c907;
-            let c1082: T = c134 * c908;
-            let c1083: T = c1081 + c1082;
-            let c1084: T = c907 * c913;
-            let c1085: T = c908 * c920;
-            let c1086: T = c1084 + c1085;
-            let c1087: T = c907 * c914;
-            let c1088: T = c908 * c921;
-            let c1089: T = c1087 + c1088;
-            let c1090: T = c907 * c917;
-            let c1091: T = c908 * c924;
-            let c1092: T = c1090 + c1091;
-            let c1093: T = c50 * c909;
-            let c1094: T = c1003 + c1093;
-            let c1095: T = c52 * c910;
-            let c1096: T = c1094 + c1095;
-            let c1097: T = c50 * c1059;
-            let c1098: T = c1004 + c1097;
-            let c1099: T = c52 * c1077;
-            let c1100: T = c1098 + c1099;
-            let c1101: T = c909 * c912;
-            let c1102: T = c1007 + c1101;
-            let c1103: T = c910 * c919;
-            let c1104: T = c1102 + c1103;
-            let c1105: T = c912 * c1059;
-            let c1106: T = c1009 + c1105;
-            let c1107: T = c919 * c1077;
-            let c1108: T = c1106 + c1107;
-            let c1109: T = c912 * c1062;
-            let c1110: T = c1011 + c1109;
-            let c1111: T = c919 * c1080;
-            let c1112: T = c1110 + c1111;
-            let c1113: T = c132 * c909;
-            let c1114: T = c1013 + c1113;
-            let c1115: T = c134 * c910;
-            let c1116: T = c1114 + c1115;
-            let c1117: T = c132 * c1059;
-            let c1118: T = c1014 + c1117;
-            let c1119: T = c134 * c1077;
-            let c1120: T = c1118 + c1119;
-            let c1121: T = c132 * c1062;
-            let c1122: T = c1016 + c1121;
-            let c1123: T = c134 * c1080;
-            let c1124: T = c1122 + c1123;
-            let c1125: T = c132 * c1065;
-            let c1126: T = c1017 + c1125;
-            let c1127: T = c134 * c1083;
-            let c1128: T = c1126 + c1127;
-            let c1129: T = c909 * c913;
-            let c1130: T = c1020 + c1129;
-            let c1131: T = c910 * c920;
-            let c1132: T = c1130 + c1131;
-            let c1133: T = c913 * c1059;
-            let c1134: T = c1022 + c1133;
-            let c1135: T = c920 * c1077;
-            let c1136: T = c1134 + c1135;
-            let c1137: T = c913 * c1062;
-            let c1138: T = c1024 + c1137;
-            let c1139: T = c920 * c1080;
-            let c1140: T = c1138 + c1139;
-            let c1141: T = c913 * c1065;
-            let c1142: T = c1026 + c1141;
-            let c1143: T = c920 * c1083;
-            let c1144: T = c1142 + c1143;
-            let c1145: T = c913 * c1068;
-            let c1146: T = c1028 + c1145;
-            let c1147: T = c920 * c1086;
-            let c1148: T = c1146 + c1147;
-            let c1149: T = c909 * c914;
-            let c1150: T = c1031 + c1149;
-            let c1151: T = c910 * c921;
-            let c1152: T = c1150 + c1151;
-            let c1153: T = c914 * c1059;
-            let c1154: T = c1033 + c1153;
-            let c1155: T = c921 * c1077;
-            let c1156: T = c1154 + c1155;
-            let c1157: T = c914 * c1062;
-            let c1158: T = c1035 + c1157;
-            let c1159: T = c921 * c1080;
-            let c1160: T = c1158 + c1159;
-            let c1161: T = c914 * c1065;
-            let c1162: T = c1037 + c1161;
-            let c1163: T = c921 * c1083;
-            let c1164: T = c1162 + c1163;
-            let c1165: T = c914 * c1068;
-            let c1166: T = c1039 + c1165;
-            let c1167: T = c921 * c1086;
-            let c1168: T = c1166 + c1167;
-            let c1169: T = c914 * c1071;
-            let c1170: T = c1041 + c1169;
-            let c1171: T = c921 * c1089;
-            let c1172: T = c1170 + c1171;
-            let c1173: T = c909 * c917;
-            let c1174: T = c1044 + c1173;
-            let c1175: T = c910 * c924;
-            let c1176: T = c1174 + c1175;
-            let c1177: T = c917 * c1059;
-            let c1178: T = c1046 + c1177;
-            let c1179: T = c924 * c1077;
-            let c1180: T = c1178 + c1179;
-            let c1181: T = c917 * c1062;
-            let c1182: T = c1048 + c1181;
-            let c1183: T = c924 * c1080;
-            let c1184: T = c1182 + c1183;
-            let c1185: T = c917 * c1065;
-            let c1186: T = c1050 + c1185;
-            let c1187: T = c924 * c1083;
-            let c1188: T = c1186 + c1187;
-            let c1189: T = c917 * c1068;
-            let c1190: T = c1052 + c1189;
-            let c1191: T = c924 * c1086;
-            let c1192: T = c1190 + c1191;
-            let c1193: T = c917 * c1071;
-            let c1194: T = c1054 + c1193;
-            let c1195: T = c924 * c1089;
-            let c1196: T = c1194 + c1195;
-            let c1197: T = c917 * c1074;
-            let c1198: T = c1056 + c1197;
-            let c1199: T = c924 * c1092;
-            let c1200: T = c1198 + c1199;
-            let c1201: T = self.jac[5usize][0usize];
-            let c1202: T = self.jac[5usize][1usize];
-            let c1203: T = self.jac[5usize][2usize];
-            let c1204: T = self.jac[5usize][3usize];
-            let c1205: T = self.jac[5usize][4usize];
-            let c1206: T = self.jac[5usize][5usize];
-            let c1207: T = self.obs[5usize][0usize];
-            let c1208: T = self.obs[5usize][1usize];
-            let c1209: T = reference.track[5usize][0usize];
-            let c1210: T = reference.track[5usize][1usize];
-            let c1211: T = self.pen0_h[5usize][0usize];
-            let c1212: T = self.pen0_h[5usize][1usize];
-            let c1213: T = self.pen0_h[5usize][2usize];
-            let c1214: T = self.pen0_g[5usize][0usize];
-            let c1215: T = self.pen0_g[5usize][1usize];
-            let c1216: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1201;
+            let c921: T = c616 + self.jac[4][4];
+            let c924: T = self.jac[4][5] + (c618 + T::constant(0.2) * c897);
+            let c945: T = self.obs[4][0] - reference.track[4][0];
+            let c949: T = T::constant(10.0) * c912;
+            let c962: T = T::constant(10.0) * c913;
+            let c973: T = T::constant(10.0) * c914;
+            let c986: T = T::constant(10.0) * c917;
+            let c1001: T = self.obs[4][1] - reference.track[4][1];
+            let c1005: T = T::constant(10.0) * c919;
+            let c1018: T = T::constant(10.0) * c920;
+            let c1029: T = T::constant(10.0) * c921;
+            let c1042: T = T::constant(10.0) * c924;
+            let c1059: T = c50 * c906 + c52 * c907;
+            let c1062: T = c906 * c912 + c907 * c919;
+            let c1065: T = c132 * c906 + c134 * c907;
+            let c1068: T = c906 * c913 + c907 * c920;
+            let c1071: T = c906 * c914 + c907 * c921;
+            let c1077: T = c50 * c907 + c52 * c908;
+            let c1080: T = c907 * c912 + c908 * c919;
+            let c1083: T = c132 * c907 + c134 * c908;
+            let c1086: T = c907 * c913 + c908 * c920;
+            let c1089: T = c907 * c914 + c908 * c921;
+            let c1201: T = self.jac[5][0];
+            let c1202: T = self.jac[5][1];
+            let c1211: T = self.pen0_h[5][0];
+            let c1212: T = self.pen0_h[5][1];
+            let c1213: T = self.pen0_h[5][2];
+            let c1214: T = self.pen0_g[5][0];
+            let c1215: T = self.pen0_g[5][1];
+            let c1216: T = T::constant(0.1) * c1201;
             let c1217: T = c912 + c1216;
             let c1218: T = c913 + c1216;
-            let c1219: T = c914 + c1203;
-            let c1220: T = <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004)
-                * c1201;
-            let c1221: T = c917 + c1220;
-            let c1222: T = c1204 + c1221;
-            let c1223: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1202;
+            let c1219: T = c914 + self.jac[5][2];
+            let c1222: T = self.jac[5][3]
+                + (c917 + T::constant(0.30000000000000004) * c1201);
+            let c1223: T = T::constant(0.1) * c1202;
             let c1224: T = c919 + c1223;
             let c1225: T = c920 + c1223;
-            let c1226: T = c921 + c1205;
-            let c1227: T = <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004)
-                * c1202;
-            let c1228: T = c924 + c1227;
-            let c1229: T = c1206 + c1228;
-            let c1250: T = c1207 - c1209;
-            let c1251: T = c74 * c1250;
-            let c1252: T = c1096 + c1251;
-            let c1253: T = c77 + c1100;
-            let c1254: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1217;
-            let c1255: T = c1250 * c1254;
-            let c1256: T = c1104 + c1255;
-            let c1257: T = c50 * c1254;
-            let c1258: T = c1108 + c1257;
-            let c1259: T = c1217 * c1254;
-            let c1260: T = c1112 + c1259;
-            let c1261: T = c174 * c1250;
-            let c1262: T = c1116 + c1261;
-            let c1263: T = c177 + c1120;
-            let c1264: T = c174 * c1217;
-            let c1265: T = c1124 + c1264;
-            let c1266: T = c180 + c1128;
-            let c1267: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1218;
-            let c1268: T = c1250 * c1267;
-            let c1269: T = c1132 + c1268;
-            let c1270: T = c50 * c1267;
-            let c1271: T = c1136 + c1270;
-            let c1272: T = c1217 * c1267;
-            let c1273: T = c1140 + c1272;
-            let c1274: T = c132 * c1267;
-            let c1275: T = c1144 + c1274;
-            let c1276: T = c1218 * c1267;
-            let c1277: T = c1148 + c1276;
-            let c1278: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1219;
-            let c1279: T = c1250 * c1278;
-            let c1280: T = c1152 + c1279;
-            let c1281: T = c50 * c1278;
-            let c1282: T = c1156 + c1281;
-            let c1283: T = c1217 * c1278;
-            let c1284: T = c1160 + c1283;
-            let c1285: T = c132 * c1278;
-            let c1286: T = c1164 + c1285;
-            let c1287: T = c1218 * c1278;
-            let c1288: T = c1168 + c1287;
-            let c1289: T = c1219 * c1278;
-            let c1290: T = c1172 + c1289;
-            let c1291: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1222;
-            let c1292: T = c1250 * c1291;
-            let c1293: T = c1176 + c1292;
-            let c1294: T = c50 * c1291;
-            let c1295: T = c1180 + c1294;
-            let c1296: T = c1217 * c1291;
-            let c1297: T = c1184 + c1296;
-            let c1298: T = c132 * c1291;
-            let c1299: T = c1188 + c1298;
-            let c1300: T = c1218 * c1291;
-            let c1301: T = c1192 + c1300;
-            let c1302: T = c1219 * c1291;
-            let c1303: T = c1196 + c1302;
-            let c1304: T = c1222 * c1291;
-            let c1305: T = c1200 + c1304;
-            let c1306: T = c1208 - c1210;
-            let c1307: T = c86 * c1306;
-            let c1308: T = c1252 + c1307;
-            let c1309: T = c89 + c1253;
-            let c1310: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1224;
-            let c1311: T = c1306 * c1310;
-            let c1312: T = c1256 + c1311;
-            let c1313: T = c52 * c1310;
-            let c1314: T = c1258 + c1313;
-            let c1315: T = c1224 * c1310;
-            let c1316: T = c1260 + c1315;
-            let c1317: T = c202 * c1306;
-            let c1318: T = c1262 + c1317;
-            let c1319: T = c205 + c1263;
-            let c1320: T = c202 * c1224;
-            let c1321: T = c1265 + c1320;
-            let c1322: T = c209 + c1266;
-            let c1323: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1225;
-            let c1324: T = c1306 * c1323;
-            let c1325: T = c1269 + c1324;
-            let c1326: T = c52 * c1323;
-            let c1327: T = c1271 + c1326;
-            let c1328: T = c1224 * c1323;
-            let c1329: T = c1273 + c1328;
-            let c1330: T = c134 * c1323;
-            let c1331: T = c1275 + c1330;
-            let c1332: T = c1225 * c1323;
-            let c1333: T = c1277 + c1332;
-            let c1334: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1226;
-            let c1335: T = c1306 * c1334;
-            let c1336: T = c1280 + c1335;
-            let c1337: T = c52 * c1334;
-            let c1338: T = c1282 + c1337;
-            let c1339: T = c1224 * c1334;
-            let c1340: T = c1284 + c1339;
-            let c1341: T = c134 * c1334;
-            let c1342: T = c1286 + c1341;
-            let c1343: T = c1225 * c1334;
-            let c1344: T = c1288 + c1343;
-            let c1345: T = c1226 * c1334;
-            let c1346: T = c1290 + c1345;
-            let c1347: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1229;
-            let c1348: T = c1306 * c1347;
-            let c1349: T = c1293 + c1348;
-            let c1350: T = c52 * c1347;
-            let c1351: T = c1295 + c1350;
-            let c1352: T = c1224 * c1347;
-            let c1353: T = c1297 + c1352;
-            let c1354: T = c134 * c1347;
-            let c1355: T = c1299 + c1354;
-            let c1356: T = c1225 * c1347;
-            let c1357: T = c1301 + c1356;
-            let c1358: T = c1226 * c1347;
-            let c1359: T = c1303 + c1358;
-            let c1360: T = c1229 * c1347;
-            let c1361: T = c1305 + c1360;
-            let c1362: T = c50 * c1211;
-            let c1363: T = c52 * c1212;
-            let c1364: T = c1362 + c1363;
-            let c1365: T = c1211 * c1217;
-            let c1366: T = c1212 * c1224;
-            let c1367: T = c1365 + c1366;
-            let c1368: T = c132 * c1211;
-            let c1369: T = c134 * c1212;
-            let c1370: T = c1368 + c1369;
-            let c1371: T = c1211 * c1218;
-            let c1372: T = c1212 * c1225;
-            let c1373: T = c1371 + c1372;
-            let c1374: T = c1211 * c1219;
-            let c1375: T = c1212 * c1226;
-            let c1376: T = c1374 + c1375;
-            let c1377: T = c1211 * c1222;
-            let c1378: T = c1212 * c1229;
-            let c1379: T = c1377 + c1378;
-            let c1380: T = c50 * c1212;
-            let c1381: T = c52 * c1213;
-            let c1382: T = c1380 + c1381;
-            let c1383: T = c1212 * c1217;
-            let c1384: T = c1213 * c1224;
-            let c1385: T = c1383 + c1384;
-            let c1386: T = c132 * c1212;
-            let c1387: T = c134 * c1213;
-            let c1388: T = c1386 + c1387;
-            let c1389: T = c1212 * c1218;
-            let c1390: T = c1213 * c1225;
-            let c1391: T = c1389 + c1390;
-            let c1392: T = c1212 * c1219;
-            let c1393: T = c1213 * c1226;
-            let c1394: T = c1392 + c1393;
-            let c1395: T = c1212 * c1222;
-            let c1396: T = c1213 * c1229;
-            let c1397: T = c1395 + c1396;
-            let c1398: T = c50 * c1214;
-            let c1399: T = c1308 + c1398;
-            let c1400: T = c52 * c1215;
-            let c1401: T = c1399 + c1400;
-            let c1402: T = c50 * c1364;
-            let c1403: T = c1309 + c1402;
-            let c1404: T = c52 * c1382;
-            let c1405: T = c1403 + c1404;
-            let c1406: T = c1214 * c1217;
-            let c1407: T = c1312 + c1406;
-            let c1408: T = c1215 * c1224;
-            let c1409: T = c1407 + c1408;
-            let c1410: T = c1217 * c1364;
-            let c1411: T = c1314 + c1410;
-            let c1412: T = c1224 * c1382;
-            let c1413: T = c1411 + c1412;
-            let c1414: T = c1217 * c1367;
-            let c1415: T = c1316 + c1414;
-            let c1416: T = c1224 * c1385;
-            let c1417: T = c1415 + c1416;
-            let c1418: T = c132 * c1214;
-            let c1419: T = c1318 + c1418;
-            let c1420: T = c134 * c1215;
-            let c1421: T = c1419 + c1420;
-            let c1422: T = c132 * c1364;
-            let c1423: T = c1319 + c1422;
-            let c1424: T = c134 * c1382;
-            let c1425: T = c1423 + c1424;
-            let c1426: T = c132 * c1367;
-            let c1427: T = c1321 + c1426;
-            let c1428: T = c134 * c1385;
-            let c1429: T = c1427 + c1428;
-            let c1430: T = c132 * c1370;
-            let c1431: T = c1322 + c1430;
-            let c1432: T = c134 * c1388;
-            let c1433: T = c1431 + c1432;
-            let c1434: T = c1214 * c1218;
-            let c1435: T = c1325 + c1434;
-            let c1436: T = c1215 * c1225;
-            let c1437: T = c1435 + c1436;
-            let c1438: T = c1218 * c1364;
-            let c1439: T = c1327 + c1438;
-            let c1440: T = c1225 * c1382;
-            let c1441: T = c1439 + c1440;
-            let c1442: T = c1218 * c1367;
-            let c1443: T = c1329 + c1442;
-            let c1444: T = c1225 * c1385;
-            let c1445: T = c1443 + c1444;
-            let c1446: T = c1218 * c1370;
-            let c1447: T = c1331 + c1446;
-            let c1448: T = c1225 * c1388;
-            let c1449: T = c1447 + c1448;
-            let c1450: T = c1218 * c1373;
-            let c1451: T = c1333 + c1450;
-            let c1452: T = c1225 * c1391;
-            let c1453: T = c1451 + c1452;
-            let c1454: T = c1214 * c1219;
-            let c1455: T = c1336 + c1454;
-            let c1456: T = c1215 * c1226;
-            let c1457: T = c1455 + c1456;
-            let c1458: T = c1219 * c1364;
-            let c1459: T = c1338 + c1458;
-            let c1460: T = c1226 * c1382;
-            let c1461: T = c1459 + c1460;
-            let c1462: T = c1219 * c1367;
-            let c1463: T = c1340 + c1462;
-            let c1464: T = c1226 * c1385;
-            let c1465: T = c1463 + c1464;
-            let c1466: T = c1219 * c1370;
-            let c1467: T = c1342 + c1466;
-            let c1468: T = c1226 * c1388;
-            let c1469: T = c1467 + c1468;
-            let c1470: T = c1219 * c1373;
-            let c1471: T = c1344 + c1470;
-            let c1472: T = c1226 * c1391;
-            let c1473: T = c1471 + c1472;
-            let c1474: T = c1219 * c1376;
-            let c1475: T = c1346 + c1474;
-            let c1476: T = c1226 * c1394;
-            let c1477: T = c1475 + c1476;
-            let c1478: T = c1214 * c1222;
-            let c1479: T = c1349 + c1478;
-            let c1480: T = c1215 * c1229;
-            let c1481: T = c1479 + c1480;
-            let c1482: T = c1222 * c1364;
-            let c1483: T = c1351 + c1482;
-            let c1484: T = c1229 * c1382;
-            let c1485: T = c1483 + c1484;
-            let c1486: T = c1222 * c1367;
-            let c1487: T = c1353 + c1486;
-            let c1488: T = c1229 * c1385;
-            let c1489: T = c1487 + c1488;
-            let c1490: T = c1222 * c1370;
-            let c1491: T = c1355 + c1490;
-            let c1492: T = c1229 * c1388;
-            let c1493: T = c1491 + c1492;
-            let c1494: T = c1222 * c1373;
-            let c1495: T = c1357 + c1494;
-            let c1496: T = c1229 * c1391;
-            let c1497: T = c1495 + c1496;
-            let c1498: T = c1222 * c1376;
-            let c1499: T = c1359 + c1498;
-            let c1500: T = c1229 * c1394;
-            let c1501: T = c1499 + c1500;
-            let c1502: T = c1222 * c1379;
-            let c1503: T = c1361 + c1502;
-            let c1504: T = c1229 * c1397;
-            let c1505: T = c1503 + c1504;
-            let c1506: T = self.jac[6usize][0usize];
-            let c1507: T = self.jac[6usize][1usize];
-            let c1508: T = self.jac[6usize][2usize];
-            let c1509: T = self.jac[6usize][3usize];
-            let c1510: T = self.jac[6usize][4usize];
-            let c1511: T = self.jac[6usize][5usize];
-            let c1512: T = self.obs[6usize][0usize];
-            let c1513: T = self.obs[6usize][1usize];
-            let c1514: T = reference.track[6usize][0usize];
-            let c1515: T = reference.track[6usize][1usize];
-            let c1516: T = self.pen0_h[6usize][0usize];
-            let c1517: T = self.pen0_h[6usize][1usize];
-            let c1518: T = self.pen0_h[6usize][2usize];
-            let c1519: T = self.pen0_g[6usize][0usize];
-            let c1520: T = self.pen0_g[6usize][1usize];
-            let c1521: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1506;
+            let c1226: T = c921 + self.jac[5][4];
+            let c1229: T = self.jac[5][5]
+                + (c924 + T::constant(0.30000000000000004) * c1202);
+            let c1250: T = self.obs[5][0] - reference.track[5][0];
+            let c1254: T = T::constant(10.0) * c1217;
+            let c1267: T = T::constant(10.0) * c1218;
+            let c1278: T = T::constant(10.0) * c1219;
+            let c1291: T = T::constant(10.0) * c1222;
+            let c1306: T = self.obs[5][1] - reference.track[5][1];
+            let c1310: T = T::constant(10.0) * c1224;
+            let c1323: T = T::constant(10.0) * c1225;
+            let c1334: T = T::constant(10.0) * c1226;
+            let c1347: T = T::constant(10.0) * c1229;
+            let c1364: T = c50 * c1211 + c52 * c1212;
+            let c1367: T = c1211 * c1217 + c1212 * c1224;
+            let c1370: T = c132 * c1211 + c134 * c1212;
+            let c1373: T = c1211 * c1218 + c1212 * c1225;
+            let c1376: T = c1211 * c1219 + c1212 * c1226;
+            let c1382: T = c50 * c1212 + c52 * c1213;
+            let c1385: T = c1212 * c1217 + c1213 * c1224;
+            let c1388: T = c132 * c1212 + c134 * c1213;
+            let c1391: T = c1212 * c1218 + c1213 * c1225;
+            let c1394: T = c1212 * c1219 + c1213 * c1226;
+            let c1506: T = self.jac[6][0];
+            let c1507: T = self.jac[6][1];
+            let c1516: T = self.pen0_h[6][0];
+            let c1517: T = self.pen0_h[6][1];
+            let c1518: T = self.pen0_h[6][2];
+            let c1519: T = self.pen0_g[6][0];
+            let c1520: T = self.pen0_g[6][1];
+            let c1521: T = T::constant(0.1) * c1506;
             let c1522: T = c1217 + c1521;
             let c1523: T = c1218 + c1521;
-            let c1524: T = c1219 + c1508;
-            let c1525: T = <T as ::mpc_runtime::Scalar>::constant(0.4) * c1506;
-            let c1526: T = c1222 + c1525;
-            let c1527: T = c1509 + c1526;
-            let c1528: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1507;
+            let c1524: T = c1219 + self.jac[6][2];
+            let c1527: T = self.jac[6][3] + (c1222 + T::constant(0.4) * c1506);
+            let c1528: T = T::constant(0.1) * c1507;
             let c1529: T = c1224 + c1528;
             let c1530: T = c1225 + c1528;
-            let c1531: T = c1226 + c1510;
-            let c1532: T = <T as ::mpc_runtime::Scalar>::constant(0.4) * c1507;
-            let c1533: T = c1229 + c1532;
-            let c1534: T = c1511 + c1533;
-            let c1556: T = c1512 - c1514;
-            let c1557: T = c74 * c1556;
-            let c1558: T = c1401 + c1557;
-            let c1559: T = c77 + c1405;
-            let c1560: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1522;
-            let c1561: T = c1556 * c1560;
-            let c1562: T = c1409 + c1561;
-            let c1563: T = c50 * c1560;
-            let c1564: T = c1413 + c1563;
-            let c1565: T = c1522 * c1560;
-            let c1566: T = c1417 + c1565;
-            let c1567: T = c174 * c1556;
-            let c1568: T = c1421 + c1567;
-            let c1569: T = c177 + c1425;
-            let c1570: T = c174 * c1522;
-            let c1571: T = c1429 + c1570;
-            let c1572: T = c180 + c1433;
-            let c1573: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1523;
-            let c1574: T = c1556 * c1573;
-            let c1575: T = c1437 + c1574;
-            let c1576: T = c50 * c1573;
-            let c1577: T = c1441 + c1576;
-            let c1578: T = c1522 * c1573;
-            let c1579: T = c1445 + c1578;
-            let c1580: T = c132 * c1573;
-            let c1581: T = c1449 + c1580;
-            let c1582: T = c1523 * c1573;
-            let c1583: T = c1453 + c1582;
-            let c1584: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1524;
-            let c1585: T = c1556 * c1584;
-            let c1586: T = c1457 + c1585;
-            let c1587: T = c50 * c1584;
-            let c1588: T = c1461 + c1587;
-            let c1589: T = c1522 * c1584;
-            let c1590: T = c1465 + c1589;
-            let c1591: T = c132 * c1584;
-            let c1592: T = c1469 + c1591;
-            let c1593: T = c1523 * c1584;
-            let c1594: T = c1473 + c1593;
-            let c1595: T = c1524 * c1584;
-            let c1596: T = c1477 + c1595;
-            let c1597: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1527;
-            let c1598: T = c1556 * c1597;
-            let c1599: T = c1481 + c1598;
-            let c1600: T = c50 * c1597;
-            let c1601: T = c1485 + c1600;
-            let c1602: T = c1522 * c1597;
-            let c1603: T = c1489 + c1602;
-            let c1604: T = c132 * c1597;
-            let c1605: T = c1493 + c1604;
-            let c1606: T = c1523 * c1597;
-            let c1607: T = c1497 + c1606;
-            let c1608: T = c1524 * c1597;
-            let c1609: T = c1501 + c1608;
-            let c1610: T = c1527 * c1597;
-            let c1611: T = c1505 + c1610;
-            let c1612: T = c1513 - c1515;
-            let c1613: T = c86 * c1612;
-            let c1614: T = c1558 + c1613;
-            let c1615: T = c89 + c1559;
-            let c1616: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1529;
-            let c1617: T = c1612 * c1616;
-            let c1618: T = c1562 + c1617;
-            let c1619: T = c52 * c1616;
-            let c1620: T = c1564 + c1619;
-            let c1621: T = c1529 * c1616;
-            let c1622: T = c1566 + c1621;
-            let c1623: T = c202 * c1612;
-            let c1624: T = c1568 + c1623;
-            let c1625: T = c205 + c1569;
-            let c1626: T = c202 * c1529;
-            let c1627: T = c1571 + c1626;
-            let c1628: T = c209 + c1572;
-            let c1629: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1530;
-            let c1630: T = c1612 * c1629;
-            let c1631: T = c1575 + c1630;
-            let c1632: T = c52 * c1629;
-            let c1633: T = c1577 + c1632;
-            let c1634: T = c1529 * c1629;
-            let c1635: T = c1579 + c1634;
-            let c1636: T = c134 * c1629;
-            let c1637: T = c1581 + c1636;
-            let c1638: T = c1530 * c1629;
-            let c1639: T = c1583 + c1638;
-            let c1640: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1531;
-            let c1641: T = c1612 * c1640;
-            let c1642: T = c1586 + c1641;
-            let c1643: T = c52 * c1640;
-            let c1644: T = c1588 + c1643;
-            let c1645: T = c1529 * c1640;
-            let c1646: T = c1590 + c1645;
-            let c1647: T = c134 * c1640;
-            let c1648: T = c1592 + c1647;
-            let c1649: T = c1530 * c1640;
-            let c1650: T = c1594 + c1649;
-            let c1651: T = c1531 * c1640;
-            let c1652: T = c1596 + c1651;
-            let c1653: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1534;
-            let c1654: T = c1612 * c1653;
-            let c1655: T = c1599 + c1654;
-            let c1656: T = c52 * c1653;
-            let c1657: T = c1601 + c1656;
-            let c1658: T = c1529 * c1653;
-            let c1659: T = c1603 + c1658;
-            let c1660: T = c134 * c1653;
-            let c1661: T = c1605 + c1660;
-            let c1662: T = c1530 * c1653;
-            let c1663: T = c1607 + c1662;
-            let c1664: T = c1531 * c1653;
-            let c1665: T = c1609 + c1664;
-            let c1666: T = c1534 * c1653;
-            let c1667: T = c1611 + c1666;
-            let c1668: T = c50 * c1516;
-            let c1669: T = c52 * c1517;
-            let c1670: T = c1668 + c1669;
-            let c1671: T = c1516 * c1522;
-            let c1672: T = c1517 * c1529;
-            let c1673: T = c1671 + c1672;
-            let c1674: T = c132 * c1516;
-            let c1675: T = c134 * c1517;
-            let c1676: T = c1674 + c1675;
-            let c1677: T = c1516 * c1523;
-            let c1678: T = c1517 * c1530;
-            let c1679: T = c1677 + c1678;
-            let c1680: T = c1516 * c1524;
-            let c1681: T = c1517 * c1531;
-            let c1682: T = c1680 + c1681;
-            let c1683: T = c1516 * c1527;
-            let c1684: T = c1517 * c1534;
-            let c1685: T = c1683 + c1684;
-            let c1686: T = c50 * c1517;
-            let c1687: T = c52 * c1518;
-            let c1688: T = c1686 + c1687;
-            let c1689: T = c1517 * c1522;
-            let c1690: T = c1518 * c1529;
-            let c1691: T = c1689 + c1690;
-            let c1692: T = c132 * c1517;
-            let c1693: T = c134 * c1518;
-            let c1694: T = c1692 + c1693;
-            let c1695: T = c1517 * c1523;
-            let c1696: T = c1518 * c1530;
-            let c1697: T = c1695 + c1696;
-            let c1698: T = c1517 * c1524;
-            let c1699: T = c1518 * c1531;
-            let c1700: T = c1698 + c1699;
-            let c1701: T = c1517 * c1527;
-            let c1702: T = c1518 * c1534;
-            let c1703: T = c1701 + c1702;
-            let c1704: T = c50 * c1519;
-            let c1705: T = c1614 + c1704;
-            let c1706: T = c52 * c1520;
-            let c1707: T = c1705 + c1706;
-            let c1708: T = c50 * c1670;
-            let c1709: T = c1615 + c1708;
-            let c1710: T = c52 * c1688;
-            let c1711: T = c1709 + c1710;
-            let c1712: T = c1519 * c1522;
-            let c1713: T = c1618 + c1712;
-            let c1714: T = c1520 * c1529;
-            let c1715: T = c1713 + c1714;
-            let c1716: T = c1522 * c1670;
-            let c1717: T = c1620 + c1716;
-            let c1718: T = c1529 * c1688;
-            let c1719: T = c1717 + c1718;
-            let c1720: T = c1522 * c1673;
-            let c1721: T = c1622 + c1720;
-            let c1722: T = c1529 * c1691;
-            let c1723: T = c1721 + c1722;
-            let c1724: T = c132 * c1519;
-            let c1725: T = c1624 + c1724;
-            let c1726: T = c134 * c1520;
-            let c1727: T = c1725 + c1726;
-            let c1728: T = c132 * c1670;
-            let c1729: T = c1625 + c1728;
-            let c1730: T = c134 * c1688;
-            let c1731: T = c1729 + c1730;
-            let c1732: T = c132 * c1673;
-            let c1733: T = c1627 + c1732;
-            let c1734: T = c134 * c1691;
-            let c1735: T = c1733 + c1734;
-            let c1736: T = c132 * c1676;
-            let c1737: T = c1628 + c1736;
-            let c1738: T = c134 * c1694;
-            let c1739: T = c1737 + c1738;
-            let c1740: T = c1519 * c1523;
-            let c1741: T = c1631 + c1740;
-            let c1742: T = c1520 * c1530;
-            let c1743: T = c1741 + c1742;
-            let c1744: T = c1523 * c1670;
-            let c1745: T = c1633 + c1744;
-            let c1746: T = c1530 * c1688;
-            let c1747: T = c1745 + c1746;
-            let c1748: T = c1523 * c1673;
-            let c1749: T = c1635 + c1748;
-            let c1750: T = c1530 * c1691;
-            let c1751: T = c1749 + c1750;
-            let c1752: T = c1523 * c1676;
-            let c1753: T = c1637 + c1752;
-            let c1754: T = c1530 * c1694;
-            let c1755: T = c1753 + c1754;
-            let c1756: T = c1523 * c1679;
-            let c1757: T = c1639 + c1756;
-            let c1758: T = c1530 * c1697;
-            let c1759: T = c1757 + c1758;
-            let c1760: T = c1519 * c1524;
-            let c1761: T = c1642 + c1760;
-            let c1762: T = c1520 * c1531;
-            let c1763: T = c1761 + c1762;
-            let c1764: T = c1524 * c1670;
-            let c1765: T = c1644 + c1764;
-            let c1766: T = c1531 * c1688;
-            let c1767: T = c1765 + c1766;
-            let c1768: T = c1524 * c1673;
-            let c1769: T = c1646 + c1768;
-            let c1770: T = c1531 * c1691;
-            let c1771: T = c1769 + c1770;
-            let c1772: T = c1524 * c1676;
-            let c1773: T = c1648 + c1772;
-            let c1774: T = c1531 * c1694;
-            let c1775: T = c1773 + c1774;
-            let c1776: T = c1524 * c1679;
-            let c1777: T = c1650 + c1776;
-            let c1778: T = c1531 * c1697;
-            let c1779: T = c1777 + c1778;
-            let c1780: T = c1524 * c1682;
-            let c1781: T = c1652 + c1780;
-            let c1782: T = c1531 * c1700;
-            let c1783: T = c1781 + c1782;
-            let c1784: T = c1519 * c1527;
-            let c1785: T = c1655 + c1784;
-            let c1786: T = c1520 * c1534;
-            let c1787: T = c1785 + c1786;
-            let c1788: T = c1527 * c1670;
-            let c1789: T = c1657 + c1788;
-            let c1790: T = c1534 * c1688;
-            let c1791: T = c1789 + c1790;
-            let c1792: T = c1527 * c1673;
-            let c1793: T = c1659 + c1792;
-            let c1794: T = c1534 * c1691;
-            let c1795: T = c1793 + c1794;
-            let c1796: T = c1527 * c1676;
-            let c1797: T = c1661 + c1796;
-            let c1798: T = c1534 * c1694;
-            let c1799: T = c1797 + c1798;
-            let c1800: T = c1527 * c1679;
-            let c1801: T = c1663 + c1800;
-            let c1802: T = c1534 * c1697;
-            let c1803: T = c1801 + c1802;
-            let c1804: T = c1527 * c1682;
-            let c1805: T = c1665 + c1804;
-            let c1806: T = c1534 * c1700;
-            let c1807: T = c1805 + c1806;
-            let c1808: T = c1527 * c1685;
-            let c1809: T = c1667 + c1808;
-            let c1810: T = c1534 * c1703;
-            let c1811: T = c1809 + c1810;
-            let c1812: T = self.jac[7usize][0usize];
-            let c1813: T = self.jac[7usize][1usize];
-            let c1814: T = self.jac[7usize][2usize];
-            let c1815: T = self.jac[7usize][3usize];
-            let c1816: T = self.jac[7usize][4usize];
-            let c1817: T = self.jac[7usize][5usize];
-            let c1818: T = self.obs[7usize][0usize];
-            let c1819: T = self.obs[7usize][1usize];
-            let c1820: T = reference.track[7usize][0usize];
-            let c1821: T = reference.track[7usize][1usize];
-            let c1822: T = self.pen0_h[7usize][0usize];
-            let c1823: T = self.pen0_h[7usize][1usize];
-            let c1824: T = self.pen0_h[7usize][2usize];
-            let c1825: T = self.pen0_g[7usize][0usize];
-            let c1826: T = self.pen0_g[7usize][1usize];
-            let c1827: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1812;
+            let c1531: T = c1226 + self.jac[6][4];
+            let c1534: T = self.jac[6][5] + (c1229 + T::constant(0.4) * c1507);
+            let c1556: T = self.obs[6][0] - reference.track[6][0];
+            let c1560: T = T::constant(10.0) * c1522;
+            let c1573: T = T::constant(10.0) * c1523;
+            let c1584: T = T::constant(10.0) * c1524;
+            let c1597: T = T::constant(10.0) * c1527;
+            let c1612: T = self.obs[6][1] - reference.track[6][1];
+            let c1616: T = T::constant(10.0) * c1529;
+            let c1629: T = T::constant(10.0) * c1530;
+            let c1640: T = T::constant(10.0) * c1531;
+            let c1653: T = T::constant(10.0) * c1534;
+            let c1670: T = c50 * c1516 + c52 * c1517;
+            let c1673: T = c1516 * c1522 + c1517 * c1529;
+            let c1676: T = c132 * c1516 + c134 * c1517;
+            let c1679: T = c1516 * c1523 + c1517 * c1530;
+            let c1682: T = c1516 * c1524 + c1517 * c1531;
+            let c1688: T = c50 * c1517 + c52 * c1518;
+            let c1691: T = c1517 * c1522 + c1518 * c1529;
+            let c1694: T = c132 * c1517 + c134 * c1518;
+            let c1697: T = c1517 * c1523 + c1518 * c1530;
+            let c1700: T = c1517 * c1524 + c1518 * c1531;
+            let c1812: T = self.jac[7][0];
+            let c1813: T = self.jac[7][1];
+            let c1822: T = self.pen0_h[7][0];
+            let c1823: T = self.pen0_h[7][1];
+            let c1824: T = self.pen0_h[7][2];
+            let c1825: T = self.pen0_g[7][0];
+            let c1826: T = self.pen0_g[7][1];
+            let c1827: T = T::constant(0.1) * c1812;
             let c1828: T = c1522 + c1827;
             let c1829: T = c1523 + c1827;
-            let c1830: T = c1524 + c1814;
-            let c1831: T = <T as ::mpc_runtime::Scalar>::constant(0.5) * c1812;
-            let c1832: T = c1527 + c1831;
-            let c1833: T = c1815 + c1832;
-            let c1834: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1813;
+            let c1830: T = c1524 + self.jac[7][2];
+            let c1833: T = self.jac[7][3] + (c1527 + T::constant(0.5) * c1812);
+            let c1834: T = T::constant(0.1) * c1813;
             let c1835: T = c1529 + c1834;
             let c1836: T = c1530 + c1834;
-            let c1837: T = c1531 + c1816;
-            let c1838: T = <T as ::mpc_runtime::Scalar>::constant(0.5) * c1813;
-            let c1839: T = c1534 + c1838;
-            let c1840: T = c1817 + c1839;
-            let c1862: T = c1818 - c1820;
-            let c1863: T = c74 * c1862;
-            let c1864: T = c1707 + c1863;
-            let c1865: T = c77 + c1711;
-            let c1866: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1828;
-            let c1867: T = c1862 * c1866;
-            let c1868: T = c1715 + c1867;
-            let c1869: T = c50 * c1866;
-            let c1870: T = c1719 + c1869;
-            let c1871: T = c1828 * c1866;
-            let c1872: T = c1723 + c1871;
-            let c1873: T = c174 * c1862;
-            let c1874: T = c1727 + c1873;
-            let c1875: T = c177 + c1731;
-            let c1876: T = c174 * c1828;
-            let c1877: T = c1735 + c1876;
-            let c1878: T = c180 + c1739;
-            let c1879: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1829;
-            let c1880: T = c1862 * c1879;
-            let c1881: T = c1743 + c1880;
-            let c1882: T = c50 * c1879;
-            let c1883: T = c1747 + c1882;
-            let c1884: T = c1828 * c1879;
-            let c1885: T = c1751 + c1884;
-            let c1886: T = c132 * c1879;
-            let c1887: T = c1755 + c1886;
-            let c1888: T = c1829 * c1879;
-            let c1889: T = c1759 + c1888;
-            let c1890: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1830;
-            let c1891: T = c1862 * c1890;
-            let c1892: T = c1763 + c1891;
-            let c1893: T = c50 * c1890;
-            let c1894: T = c1767 + c1893;
-            let c1895: T = c1828 * c1890;
-            let c1896: T = c1771 + c1895;
-            let c1897: T = c132 * c1890;
-            let c1898: T = c1775 + c1897;
-            let c1899: T = c1829 * c1890;
-            let c1900: T = c1779 + c1899;
-            let c1901: T = c1830 * c1890;
-            let c1902: T = c1783 + c1901;
-            let c1903: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1833;
-            let c1904: T = c1862 * c1903;
-            let c1905: T = c1787 + c1904;
-            let c1906: T = c50 * c1903;
-            let c1907: T = c1791 + c1906;
-            let c1908: T = c1828 * c1903;
-            let c1909: T = c1795 + c1908;
-            let c1910: T = c132 * c1903;
-            let c1911: T = c1799 + c1910;
-            let c1912: T = c1829 * c1903;
-            let c1913: T = c1803 + c1912;
-            let c1914: T = c1830 * c1903;
-            let c1915: T = c1807 + c1914;
-            let c1916: T = c1833 * c1903;
-            let c1917: T = c1811 + c1916;
-            let c1918: T = c1819 - c1821;
-            let c1919: T = c86 * c1918;
-            let c1920: T = c1864 + c1919;
-            let c1921: T = c89 + c1865;
-            let c1922: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1835;
-            let c1923: T = c1918 * c1922;
-            let c1924: T = c1868 + c1923;
-            let c1925: T = c52 * c1922;
-            let c1926: T = c1870 + c1925;
-            let c1927: T = c1835 * c1922;
-            let c1928: T = c1872 + c1927;
-            let c1929: T = c202 * c1918;
-            let c1930: T = c1874 + c1929;
-            let c1931: T = c205 + c1875;
-            let c1932: T = c202 * c1835;
-            let c1933: T = c1877 + c1932;
-            let c1934: T = c209 + c1878;
-            let c1935: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1836;
-            let c1936: T = c1918 * c1935;
-            let c1937: T = c1881 + c1936;
-            let c1938: T = c52 * c1935;
-            let c1939: T = c1883 + c1938;
-            let c1940: T = c1835 * c1935;
-            let c1941: T = c1885 + c1940;
-            let c1942: T = c134 * c1935;
-            let c1943: T = c1887 + c1942;
-            let c1944: T = c1836 * c1935;
-            let c1945: T = c1889 + c1944;
-            let c1946: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1837;
-            let c1947: T = c1918 * c1946;
-            let c1948: T = c1892 + c1947;
-            let c1949: T = c52 * c1946;
-            let c1950: T = c1894 + c1949;
-            let c1951: T = c1835 * c1946;
-            let c1952: T = c1896 + c1951;
-            let c1953: T = c134 * c1946;
-            let c1954: T = c1898 + c1953;
-            let c1955: T = c1836 * c1946;
-            let c1956: T = c1900 + c1955;
-            let c1957: T = c1837 * c1946;
-            let c1958: T = c1902 + c1957;
-            let c1959: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c1840;
-            let c1960: T = c1918 * c1959;
-            let c1961: T = c1905 + c1960;
-            let c1962: T = c52 * c1959;
-            let c1963: T = c1907 + c1962;
-            let c1964: T = c1835 * c1959;
-            let c1965: T = c1909 + c1964;
-            let c1966: T = c134 * c1959;
-            let c1967: T = c1911 + c1966;
-            let c1968: T = c1836 * c1959;
-            let c1969: T = c1913 + c1968;
-            let c1970: T = c1837 * c1959;
-            let c1971: T = c1915 + c1970;
-            let c1972: T = c1840 * c1959;
-            let c1973: T = c1917 + c1972;
-            let c1974: T = c50 * c1822;
-            let c1975: T = c52 * c1823;
-            let c1976: T = c1974 + c1975;
-            let c1977: T = c1822 * c1828;
-            let c1978: T = c1823 * c1835;
-            let c1979: T = c1977 + c1978;
-            let c1980: T = c132 * c1822;
-            let c1981: T = c134 * c1823;
-            let c1982: T = c1980 + c1981;
-            let c1983: T = c1822 * c1829;
-            let c1984: T = c1823 * c1836;
-            let c1985: T = c1983 + c1984;
-            let c1986: T = c1822 * c1830;
-            let c1987: T = c1823 * c1837;
-            let c1988: T = c1986 + c1987;
-            let c1989: T = c1822 * c1833;
-            let c1990: T = c1823 * c1840;
-            let c1991: T = c1989 + c1990;
-            let c1992: T = c50 * c1823;
-            let c1993: T = c52 * c1824;
-            let c1994: T = c1992 + c1993;
-            let c1995: T = c1823 * c1828;
-            let c1996: T = c1824 * c1835;
-            let c1997: T = c1995 + c1996;
-            let c1998: T = c132 * c1823;
-            let c1999: T = c134 * c1824;
-            let c2000: T = c1998 + c1999;
-            let c2001: T = c1823 * c1829;
-            let c2002: T = c1824 * c1836;
-            let c2003: T = c2001 + c2002;
-            let c2004: T = c1823 * c1830;
-            let c2005: T = c1824 * c1837;
-            let c2006: T = c2004 + c2005;
-            let c2007: T = c1823 * c1833;
-            let c2008: T = c1824 * c1840;
-            let c2009: T = c2007 + c2008;
-            let c2010: T = c50 * c1825;
-            let c2011: T = c1920 + c2010;
-            let c2012: T = c52 * c1826;
-            let c2013: T = c2011 + c2012;
-            let c2014: T = c50 * c1976;
-            let c2015: T = c1921 + c2014;
-            let c2016: T = c52 * c1994;
-            let c2017: T = c2015 + c2016;
-            let c2018: T = c1825 * c1828;
-            let c2019: T = c1924 + c2018;
-            let c2020: T = c1826 * c1835;
-            let c2021: T = c2019 + c2020;
-            let c2022: T = c1828 * c1976;
-            let c2023: T = c1926 + c2022;
-            let c2024: T = c1835 * c1994;
-            let c2025: T = c2023 + c2024;
-            let c2026: T = c1828 * c1979;
-            let c2027: T = c1928 + c2026;
-            let c2028: T = c1835 * c1997;
-            let c2029: T = c2027 + c2028;
-            let c2030: T = c132 * c1825;
-            let c2031: T = c1930 + c2030;
-            let c2032: T = c134 * c1826;
-            let c2033: T = c2031 + c2032;
-            let c2034: T = c132 * c1976;
-            let c2035: T = c1931 + c2034;
-            let c2036: T = c134 * c1994;
-            let c2037: T = c2035 + c2036;
-            let c2038: T = c132 * c1979;
-            let c2039: T = c1933 + c2038;
-            let c2040: T = c134 * c1997;
-            let c2041: T = c2039 + c2040;
-            let c2042: T = c132 * c1982;
-            let c2043: T = c1934 + c2042;
-            let c2044: T = c134 * c2000;
-            let c2045: T = c2043 + c2044;
-            let c2046: T = c1825 * c1829;
-            let c2047: T = c1937 + c2046;
-            let c2048: T = c1826 * c1836;
-            let c2049: T = c2047 + c2048;
-            let c2050: T = c1829 * c1976;
-            let c2051: T = c1939 + c2050;
-            let c2052: T = c1836 * c1994;
-            let c2053: T = c2051 + c2052;
-            let c2054: T = c1829 * c1979;
-            let c2055: T = c1941 + c2054;
-            let c2056: T = c1836 * c1997;
-            let c2057: T = c2055 + c2056;
-            let c2058: T = c1829 * c1982;
-            let c2059: T = c1943 + c2058;
-            let c2060: T = c1836 * c2000;
-            let c2061: T = c2059 + c2060;
-            let c2062: T = c1829 * c1985;
-            let c2063: T = c1945 + c2062;
-            let c2064: T = c1836 * c2003;
-            let c2065: T = c2063 + c2064;
-            let c2066: T = c1825 * c1830;
-            let c2067: T = c1948 + c2066;
-            let c2068: T = c1826 * c1837;
-            let c2069: T = c2067 + c2068;
-            let c2070: T = c1830 * c1976;
-            let c2071: T = c1950 + c2070;
-            let c2072: T = c1837 * c1994;
-            let c2073: T = c2071 + c2072;
-            let c2074: T = c1830 * c1979;
-            let c2075: T = c1952 + c2074;
-            let c2076: T = c1837 * c1997;
-            let c2077: T = c2075 + c2076;
-            let c2078: T = c1830 * c1982;
-            let c2079: T = c1954 + c2078;
-            let c2080: T = c1837 * c2000;
-            let c2081: T = c2079 + c2080;
-            let c2082: T = c1830 * c1985;
-            let c2083: T = c1956 + c2082;
-            let c2084: T = c1837 * c2003;
-            let c2085: T = c2083 + c2084;
-            let c2086: T = c1830 * c1988;
-            let c2087: T = c1958 + c2086;
-            let c2088: T = c1837 * c2006;
-            let c2089: T = c2087 + c2088;
-            let c2090: T = c1825 * c1833;
-            let c2091: T = c1961 + c2090;
-            let c2092: T = c1826 * c1840;
-            let c2093: T = c2091 + c2092;
-            let c2094: T = c1833 * c1976;
-            let c2095: T = c1963 + c2094;
-            let c2096: T = c1840 * c1994;
-            let c2097: T = c2095 + c2096;
-            let c2098: T = c1833 * c1979;
-            let c2099: T = c1965 + c2098;
-            let c2100: T = c1840 * c1997;
-            let c2101: T = c2099 + c2100;
-            let c2102: T = c1833 * c1982;
-            let c2103: T = c1967 + c2102;
-            let c2104: T = c1840 * c2000;
-            let c2105: T = c2103 + c2104;
-            let c2106: T = c1833 * c1985;
-            let c2107: T = c1969 + c2106;
-            let c2108: T = c1840 * c2003;
-            let c2109: T = c2107 + c2108;
-            let c2110: T = c1833 * c1988;
-            let c2111: T = c1971 + c2110;
-            let c2112: T = c1840 * c2006;
-            let c2113: T = c2111 + c2112;
-            let c2114: T = c1833 * c1991;
-            let c2115: T = c1973 + c2114;
-            let c2116: T = c1840 * c2009;
-            let c2117: T = c2115 + c2116;
-            let c2118: T = self.jac[8usize][0usize];
-            let c2119: T = self.jac[8usize][1usize];
-            let c2120: T = self.jac[8usize][2usize];
-            let c2121: T = self.jac[8usize][3usize];
-            let c2122: T = self.jac[8usize][4usize];
-            let c2123: T = self.jac[8usize][5usize];
-            let c2124: T = self.obs[8usize][0usize];
-            let c2125: T = self.obs[8usize][1usize];
-            let c2126: T = reference.track[8usize][0usize];
-            let c2127: T = reference.track[8usize][1usize];
-            let c2128: T = self.pen0_h[8usize][0usize];
-            let c2129: T = self.pen0_h[8usize][1usize];
-            let c2130: T = self.pen0_h[8usize][2usize];
-            let c2131: T = self.pen0_g[8usize][0usize];
-            let c2132: T = self.pen0_g[8usize][1usize];
-            let c2133: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2118;
+            let c1837: T = c1531 + self.jac[7][4];
+            let c1840: T = self.jac[7][5] + (c1534 + T::constant(0.5) * c1813);
+            let c1862: T = self.obs[7][0] - reference.track[7][0];
+            let c1866: T = T::constant(10.0) * c1828;
+            let c1879: T = T::constant(10.0) * c1829;
+            let c1890: T = T::constant(10.0) * c1830;
+            let c1903: T = T::constant(10.0) * c1833;
+            let c1918: T = self.obs[7][1] - reference.track[7][1];
+            let c1922: T = T::constant(10.0) * c1835;
+            let c1935: T = T::constant(10.0) * c1836;
+            let c1946: T = T::constant(10.0) * c1837;
+            let c1959: T = T::constant(10.0) * c1840;
+            let c1976: T = c50 * c1822 + c52 * c1823;
+            let c1979: T = c1822 * c1828 + c1823 * c1835;
+            let c1982: T = c132 * c1822 + c134 * c1823;
+            let c1985: T = c1822 * c1829 + c1823 * c1836;
+            let c1988: T = c1822 * c1830 + c1823 * c1837;
+            let c1994: T = c50 * c1823 + c52 * c1824;
+            let c1997: T = c1823 * c1828 + c1824 * c1835;
+            let c2000: T = c132 * c1823 + c134 * c1824;
+            let c2003: T = c1823 * c1829 + c1824 * c1836;
+            let c2006: T = c1823 * c1830 + c1824 * c1837;
+            let c2118: T = self.jac[8][0];
+            let c2119: T = self.jac[8][1];
+            let c2128: T = self.pen0_h[8][0];
+            let c2129: T = self.pen0_h[8][1];
+            let c2130: T = self.pen0_h[8][2];
+            let c2131: T = self.pen0_g[8][0];
+            let c2132: T = self.pen0_g[8][1];
+            let c2133: T = T::constant(0.1) * c2118;
             let c2134: T = c1828 + c2133;
             let c2135: T = c1829 + c2133;
-            let c2136: T = c1830 + c2120;
-            let c2137: T = <T as ::mpc_runtime::Scalar>::constant(0.6) * c2118;
-            let c2138: T = c1833 + c2137;
-            let c2139: T = c2121 + c2138;
-            let c2140: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2119;
+            let c2136: T = c1830 + self.jac[8][2];
+            let c2139: T = self.jac[8][3] + (c1833 + T::constant(0.6) * c2118);
+            let c2140: T = T::constant(0.1) * c2119;
             let c2141: T = c1835 + c2140;
             let c2142: T = c1836 + c2140;
-            let c2143: T = c1837 + c2122;
-            let c2144: T = <T as ::mpc_runtime::Scalar>::constant(0.6) * c2119;
-            let c2145: T = c1840 + c2144;
-            let c2146: T = c2123 + c2145;
-            let c2168: T = c2124 - c2126;
-            let c2169: T = c74 * c2168;
-            let c2170: T = c2013 + c2169;
-            let c2171: T = c77 + c2017;
-            let c2172: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2134;
-            let c2173: T = c2168 * c2172;
-            let c2174: T = c2021 + c2173;
-            let c2175: T = c50 * c2172;
-            let c2176: T = c2025 + c2175;
-            let c2177: T = c2134 * c2172;
-            let c2178: T = c2029 + c2177;
-            let c2179: T = c174 * c2168;
-            let c2180: T = c2033 + c2179;
-            let c2181: T = c177 + c2037;
-            let c2182: T = c174 * c2134;
-            let c2183: T = c2041 + c2182;
-            let c2184: T = c180 + c2045;
-            let c2185: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2135;
-            let c2186: T = c2168 * c2185;
-            let c2187: T = c2049 + c2186;
-            let c2188: T = c50 * c2185;
-            let c2189: T = c2053 + c2188;
-            let c2190: T = c2134 * c2185;
-            let c2191: T = c2057 + c2190;
-            let c2192: T = c132 * c2185;
-            let c2193: T = c2061 + c2192;
-            let c2194: T = c2135 * c2185;
-            let c2195: T = c2065 + c2194;
-            let c2196: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2136;
-            let c2197: T = c2168 * c2196;
-            let c2198: T = c2069 + c2197;
-            let c2199: T = c50 * c2196;
-            let c2200: T = c2073 + c2199;
-            let c2201: T = c2134 * c2196;
-            let c2202: T = c2077 + c2201;
-            let c2203: T = c132 * c2196;
-            let c2204: T = c2081 + c2203;
-            let c2205: T = c2135 * c2196;
-            let c2206: T = c2085 + c2205;
-            let c2207: T = c2136 * c2196;
-            let c2208: T = c2089 + c2207;
-            let c2209: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2139;
-            let c2210: T = c2168 * c2209;
-            let c2211: T = c2093 + c2210;
-            let c2212: T = c50 * c2209;
-            let c2213: T = c2097 + c2212;
-            let c2214: T = c2134 * c2209;
-            let c2215: T = c2101 + c2214;
-            let c2216: T = c132 * c2209;
-            let c2217: T = c2105 + c2216;
-            let c2218: T = c2135 * c2209;
-            let c2219: T = c2109 + c2218;
-            let c2220: T = c2136 * c2209;
-            let c2221: T = c2113 + c2220;
-            let c2222: T = c2139 * c2209;
-            let c2223: T = c2117 + c2222;
-            let c2224: T = c2125 - c2127;
-            let c2225: T = c86 * c2224;
-            let c2226: T = c2170 + c2225;
-            let c2227: T = c89 + c2171;
-            let c2228: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2141;
-            let c2229: T = c2224 * c2228;
-            let c2230: T = c2174 + c2229;
-            let c2231: T = c52 * c2228;
-            let c2232: T = c2176 + c2231;
-            let c2233: T = c2141 * c2228;
-            let c2234: T = c2178 + c2233;
-            let c2235: T = c202 * c2224;
-            let c2236: T = c2180 + c2235;
-            let c2237: T = c205 + c2181;
-            let c2238: T = c202 * c2141;
-            let c2239: T = c2183 + c2238;
-            let c2240: T = c209 + c2184;
-            let c2241: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2142;
-            let c2242: T = c2224 * c2241;
-            let c2243: T = c2187 + c2242;
-            let c2244: T = c52 * c2241;
-            let c2245: T = c2189 + c2244;
-            let c2246: T = c2141 * c2241;
-            let c2247: T = c2191 + c2246;
-            let c2248: T = c134 * c2241;
-            let c2249: T = c2193 + c2248;
-            let c2250: T = c2142 * c2241;
-            let c2251: T = c2195 + c2250;
-            let c2252: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2143;
-            let c2253: T = c2224 * c2252;
-            let c2254: T = c2198 + c2253;
-            let c2255: T = c52 * c2252;
-            let c2256: T = c2200 + c2255;
-            let c2257: T = c2141 * c2252;
-            let c2258: T = c2202 + c2257;
-            let c2259: T = c134 * c2252;
-            let c2260: T = c2204 + c2259;
-            let c2261: T = c2142 * c2252;
-            let c2262: T = c2206 + c2261;
-            let c2263: T = c2143 * c2252;
-            let c2264: T = c2208 + c2263;
-            let c2265: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2146;
-            let c2266: T = c2224 * c2265;
-            let c2267: T = c2211 + c2266;
-            let c2268: T = c52 * c2265;
-            let c2269: T = c2213 + c2268;
-            let c2270: T = c2141 * c2265;
-            let c2271: T = c2215 + c2270;
-            let c2272: T = c134 * c2265;
-            let c2273: T = c2217 + c2272;
-            let c2274: T = c2142 * c2265;
-            let c2275: T = c2219 + c2274;
-            let c2276: T = c2143 * c2265;
-            let c2277: T = c2221 + c2276;
-            let c2278: T = c2146 * c2265;
-            let c2279: T = c2223 + c2278;
-            let c2280: T = c50 * c2128;
-            let c2281: T = c52 * c2129;
-            let c2282: T = c2280 + c2281;
-            let c2283: T = c2128 * c2134;
-            let c2284: T = c2129 * c2141;
-            let c2285: T = c2283 + c2284;
-            let c2286: T = c132 * c2128;
-            let c2287: T = c134 * c2129;
-            let c2288: T = c2286 + c2287;
-            let c2289: T = c2128 * c2135;
-            let c2290: T = c2129 * c2142;
-            let c2291: T = c2289 + c2290;
-            let c2292: T = c2128 * c2136;
-            let c2293: T = c2129 * c2143;
-            let c2294: T = c2292 + c2293;
-            let c2295: T = c2128 * c2139;
-            let c2296: T = c2129 * c2146;
-            let c2297: T = c2295 + c2296;
-            let c2298: T = c50 * c2129;
-            let c2299: T = c52 * c2130;
-            let c2300: T = c2298 + c2299;
-            let c2301: T = c2129 * c2134;
-            let c2302: T = c2130 * c2141;
-            let c2303: T = c2301 + c2302;
-            let c2304: T = c132 * c2129;
-            let c2305: T = c134 * c2130;
-            let c2306: T = c2304 + c2305;
-            let c2307: T = c2129 * c2135;
-            let c2308: T = c2130 * c2142;
-            let c2309: T = c2307 + c2308;
-            let c2310: T = c2129 * c2136;
-            let c2311: T = c2130 * c2143;
-            let c2312: T = c2310 + c2311;
-            let c2313: T = c2129 * c2139;
-            let c2314: T = c2130 * c2146;
-            let c2315: T = c2313 + c2314;
-            let c2316: T = c50 * c2131;
-            let c2317: T = c2226 + c2316;
-            let c2318: T = c52 * c2132;
-            let c2319: T = c2317 + c2318;
-            let c2320: T = c50 * c2282;
-            let c2321: T = c2227 + c2320;
-            let c2322: T = c52 * c2300;
-            let c2323: T = c2321 + c2322;
-            let c2324: T = c2131 * c2134;
-            let c2325: T = c2230 + c2324;
-            let c2326: T = c2132 * c2141;
-            let c2327: T = c2325 + c2326;
-            let c2328: T = c2134 * c2282;
-            let c2329: T = c2232 + c2328;
-            let c2330: T = c2141 * c2300;
-            let c2331: T = c2329 + c2330;
-            let c2332: T = c2134 * c2285;
-            let c2333: T = c2234 + c2332;
-            let c2334: T = c2141 * c2303;
-            let c2335: T = c2333 + c2334;
-            let c2336: T = c132 * c2131;
-            let c2337: T = c2236 + c2336;
-            let c2338: T = c134 * c2132;
-            let c2339: T = c2337 + c2338;
-            let c2340: T = c132 * c2282;
-            let c2341: T = c2237 + c2340;
-            let c2342: T = c134 * c2300;
-            let c2343: T = c2341 + c2342;
-            let c2344: T = c132 * c2285;
-            let c2345: T = c2239 + c2344;
-            let c2346: T = c134 * c2303;
-            let c2347: T = c2345 + c2346;
-            let c2348: T = c132 * c2288;
-            let c2349: T = c2240 + c2348;
-            let c2350: T = c134 * c2306;
-            let c2351: T = c2349 + c2350;
-            let c2352: T = c2131 * c2135;
-            let c2353: T = c2243 + c2352;
-            let c2354: T = c2132 * c2142;
-            let c2355: T = c2353 + c2354;
-            let c2356: T = c2135 * c2282;
-            let c2357: T = c2245 + c2356;
-            let c2358: T = c2142 * c2300;
-            let c2359: T = c2357 + c2358;
-            let c2360: T = c2135 * c2285;
-            let c2361: T = c2247 + c2360;
-            let c2362: T = c2142 * c2303;
-            let c2363: T = c2361 + c2362;
-            let c2364: T = c2135 * c2288;
-            let c2365: T = c2249 + c2364;
-            let c2366: T = c2142 * c2306;
-            let c2367: T = c2365 + c2366;
-            let c2368: T = c2135 * c2291;
-            let c2369: T = c2251 + c2368;
-            let c2370: T = c2142 * c2309;
-            let c2371: T = c2369 + c2370;
-            let c2372: T = c2131 * c2136;
-            let c2373: T = c2254 + c2372;
-            let c2374: T = c2132 * c2143;
-            let c2375: T = c2373 + c2374;
-            let c2376: T = c2136 * c2282;
-            let c2377: T = c2256 + c2376;
-            let c2378: T = c2143 * c2300;
-            let c2379: T = c2377 + c2378;
-            let c2380: T = c2136 * c2285;
-            let c2381: T = c2258 + c2380;
-            let c2382: T = c2143 * c2303;
-            let c2383: T = c2381 + c2382;
-            let c2384: T = c2136 * c2288;
-            let c2385: T = c2260 + c2384;
-            let c2386: T = c2143 * c2306;
-            let c2387: T = c2385 + c2386;
-            let c2388: T = c2136 * c2291;
-            let c2389: T = c2262 + c2388;
-            let c2390: T = c2143 * c2309;
-            let c2391: T = c2389 + c2390;
-            let c2392: T = c2136 * c2294;
-            let c2393: T = c2264 + c2392;
-            let c2394: T = c2143 * c2312;
-            let c2395: T = c2393 + c2394;
-            let c2396: T = c2131 * c2139;
-            let c2397: T = c2267 + c2396;
-            let c2398: T = c2132 * c2146;
-            let c2399: T = c2397 + c2398;
-            let c2400: T = c2139 * c2282;
-            let c2401: T = c2269 + c2400;
-            let c2402: T = c2146 * c2300;
-            let c2403: T = c2401 + c2402;
-            let c2404: T = c2139 * c2285;
-            let c2405: T = c2271 + c2404;
-            let c2406: T = c2146 * c2303;
-            let c2407: T = c2405 + c2406;
-            let c2408: T = c2139 * c2288;
-            let c2409: T = c2273 + c2408;
-            let c2410: T = c2146 * c2306;
-            let c2411: T = c2409 + c2410;
-            let c2412: T = c2139 * c2291;
-            let c2413: T = c2275 + c2412;
-            let c2414: T = c2146 * c2309;
-            let c2415: T = c2413 + c2414;
-            let c2416: T = c2139 * c2294;
-            let c2417: T = c2277 + c2416;
-            let c2418: T = c2146 * c2312;
-            let c2419: T = c2417 + c2418;
-            let c2420: T = c2139 * c2297;
-            let c2421: T = c2279 + c2420;
-            let c2422: T = c2146 * c2315;
-            let c2423: T = c2421 + c2422;
-            let c2424: T = self.jac[9usize][0usize];
-            let c2425: T = self.jac[9usize][1usize];
-            let c2426: T = self.jac[9usize][2usize];
-            let c2427: T = self.jac[9usize][3usize];
-            let c2428: T = self.jac[9usize][4usize];
-            let c2429: T = self.jac[9usize][5usize];
-            let c2430: T = self.obs[9usize][0usize];
-            let c2431: T = self.obs[9usize][1usize];
-            let c2432: T = reference.track[9usize][0usize];
-            let c2433: T = reference.track[9usize][1usize];
-            let c2434: T = self.pen0_h[9usize][0usize];
-            let c2435: T = self.pen0_h[9usize][1usize];
-            let c2436: T = self.pen0_h[9usize][2usize];
-            let c2437: T = self.pen0_g[9usize][0usize];
-            let c2438: T = self.pen0_g[9usize][1usize];
-            let c2439: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2424;
+            let c2143: T = c1837 + self.jac[8][4];
+            let c2146: T = self.jac[8][5] + (c1840 + T::constant(0.6) * c2119);
+            let c2168: T = self.obs[8][0] - reference.track[8][0];
+            let c2172: T = T::constant(10.0) * c2134;
+            let c2185: T = T::constant(10.0) * c2135;
+            let c2196: T = T::constant(10.0) * c2136;
+            let c2209: T = T::constant(10.0) * c2139;
+            let c2224: T = self.obs[8][1] - reference.track[8][1];
+            let c2228: T = T::constant(10.0) * c2141;
+            let c2241: T = T::constant(10.0) * c2142;
+            let c2252: T = T::constant(10.0) * c2143;
+            let c2265: T = T::constant(10.0) * c2146;
+            let c2282: T = c50 * c2128 + c52 * c2129;
+            let c2285: T = c2128 * c2134 + c2129 * c2141;
+            let c2288: T = c132 * c2128 + c134 * c2129;
+            let c2291: T = c2128 * c2135 + c2129 * c2142;
+            let c2294: T = c2128 * c2136 + c2129 * c2143;
+            let c2300: T = c50 * c2129 + c52 * c2130;
+            let c2303: T = c2129 * c2134 + c2130 * c2141;
+            let c2306: T = c132 * c2129 + c134 * c2130;
+            let c2309: T = c2129 * c2135 + c2130 * c2142;
+            let c2312: T = c2129 * c2136 + c2130 * c2143;
+            let c2424: T = self.jac[9][0];
+            let c2425: T = self.jac[9][1];
+            let c2434: T = self.pen0_h[9][0];
+            let c2435: T = self.pen0_h[9][1];
+            let c2436: T = self.pen0_h[9][2];
+            let c2437: T = self.pen0_g[9][0];
+            let c2438: T = self.pen0_g[9][1];
+            let c2439: T = T::constant(0.1) * c2424;
             let c2440: T = c2134 + c2439;
             let c2441: T = c2135 + c2439;
-            let c2442: T = c2136 + c2426;
-            let c2443: T = <T as ::mpc_runtime::Scalar>::constant(0.7) * c2424;
-            let c2444: T = c2139 + c2443;
-            let c2445: T = c2427 + c2444;
-            let c2446: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2425;
+            let c2442: T = c2136 + self.jac[9][2];
+            let c2445: T = self.jac[9][3] + (c2139 + T::constant(0.7) * c2424);
+            let c2446: T = T::constant(0.1) * c2425;
             let c2447: T = c2141 + c2446;
             let c2448: T = c2142 + c2446;
-            let c2449: T = c2143 + c2428;
-            let c2450: T = <T as ::mpc_runtime::Scalar>::constant(0.7) * c2425;
-            let c2451: T = c2146 + c2450;
-            let c2452: T = c2429 + c2451;
-            let c2474: T = c2430 - c2432;
-            let c2475: T = c74 * c2474;
-            let c2476: T = c2319 + c2475;
-            let c2477: T = c77 + c2323;
-            let c2478: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2440;
-            let c2479: T = c2474 * c2478;
-            let c2480: T = c2327 + c2479;
-            let c2481: T = c50 * c2478;
-            let c2482: T = c2331 + c2481;
-            let c2483: T = c2440 * c2478;
-            let c2484: T = c2335 + c2483;
-            let c2485: T = c174 * c2474;
-            let c2486: T = c2339 + c2485;
-            let c2487: T = c177 + c2343;
-            let c2488: T = c174 * c2440;
-            let c2489: T = c2347 + c2488;
-            let c2490: T = c180 + c2351;
-            let c2491: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2441;
-            let c2492: T = c2474 * c2491;
-            let c2493: T = c2355 + c2492;
-            let c2494: T = c50 * c2491;
-            let c2495: T = c2359 + c2494;
-            let c2496: T = c2440 * c2491;
-            let c2497: T = c2363 + c2496;
-            let c2498: T = c132 * c2491;
-            let c2499: T = c2367 + c2498;
-            let c2500: T = c2441 * c2491;
-            let c2501: T = c2371 + c2500;
-            let c2502: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2442;
-            let c2503: T = c2474 * c2502;
-            let c2504: T = c2375 + c2503;
-            let c2505: T = c50 * c2502;
-            let c2506: T = c2379 + c2505;
-            let c2507: T = c2440 * c2502;
-            let c2508: T = c2383 + c2507;
-            let c2509: T = c132 * c2502;
-            let c2510: T = c2387 + c2509;
-            let c2511: T = c2441 * c2502;
-            let c2512: T = c2391 + c2511;
-            let c2513: T = c2442 * c2502;
-            let c2514: T = c2395 + c2513;
-            let c2515: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2445;
-            let c2516: T = c2474 * c2515;
-            let c2517: T = c2399 + c2516;
-            let c2518: T = c50 * c2515;
-            let c2519: T = c2403 + c2518;
-            let c2520: T = c2440 * c2515;
-            let c2521: T = c2407 + c2520;
-            let c2522: T = c132 * c2515;
-            let c2523: T = c2411 + c2522;
-            let c2524: T = c2441 * c2515;
-            let c2525: T = c2415 + c2524;
-            let c2526: T = c2442 * c2515;
-            let c2527: T = c2419 + c2526;
-            let c2528: T = c2445 * c2515;
-            let c2529: T = c2423 + c2528;
-            let c2530: T = c2431 - c2433;
-            let c2531: T = c86 * c2530;
-            let c2532: T = c2476 + c2531;
-            let c2533: T = c89 + c2477;
-            let c2534: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2447;
-            let c2535: T = c2530 * c2534;
-            let c2536: T = c2480 + c2535;
-            let c2537: T = c52 * c2534;
-            let c2538: T = c2482 + c2537;
-            let c2539: T = c2447 * c2534;
-            let c2540: T = c2484 + c2539;
-            let c2541: T = c202 * c2530;
-            let c2542: T = c2486 + c2541;
-            let c2543: T = c205 + c2487;
-            let c2544: T = c202 * c2447;
-            let c2545: T = c2489 + c2544;
-            let c2546: T = c209 + c2490;
-            let c2547: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2448;
-            let c2548: T = c2530 * c2547;
-            let c2549: T = c2493 + c2548;
-            let c2550: T = c52 * c2547;
-            let c2551: T = c2495 + c2550;
-            let c2552: T = c2447 * c2547;
-            let c2553: T = c2497 + c2552;
-            let c2554: T = c134 * c2547;
-            let c2555: T = c2499 + c2554;
-            let c2556: T = c2448 * c2547;
-            let c2557: T = c2501 + c2556;
-            let c2558: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2449;
-            let c2559: T = c2530 * c2558;
-            let c2560: T = c2504 + c2559;
-            let c2561: T = c52 * c2558;
-            let c2562: T = c2506 + c2561;
-            let c2563: T = c2447 * c2558;
-            let c2564: T = c2508 + c2563;
-            let c2565: T = c134 * c2558;
-            let c2566: T = c2510 + c2565;
-            let c2567: T = c2448 * c2558;
-            let c2568: T = c2512 + c2567;
-            let c2569: T = c2449 * c2558;
-            let c2570: T = c2514 + c2569;
-            let c2571: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2452;
-            let c2572: T = c2530 * c2571;
-            let c2573: T = c2517 + c2572;
-            let c2574: T = c52 * c2571;
-            let c2575: T = c2519 + c2574;
-            let c2576: T = c2447 * c2571;
-            let c2577: T = c2521 + c2576;
-            let c2578: T = c134 * c2571;
-            let c2579: T = c2523 + c2578;
-            let c2580: T = c2448 * c2571;
-            let c2581: T = c2525 + c2580;
-            let c2582: T = c2449 * c2571;
-            let c2583: T = c2527 + c2582;
-            let c2584: T = c2452 * c2571;
-            let c2585: T = c2529 + c2584;
-            let c2586: T = c50 * c2434;
-            let c2587: T = c52 * c2435;
-            let c2588: T = c2586 + c2587;
-            let c2589: T = c2434 * c2440;
-            let c2590: T = c2435 * c2447;
-            let c2591: T = c2589 + c2590;
-            let c2592: T = c132 * c2434;
-            let c2593: T = c134 * c2435;
-            let c2594: T = c2592 + c2593;
-            let c2595: T = c2434 * c2441;
-            let c2596: T = c2435 * c2448;
-            let c2597: T = c2595 + c2596;
-            let c2598: T = c2434 * c2442;
-            let c2599: T = c2435 * c2449;
-            let c2600: T = c2598 + c2599;
-            let c2601: T = c2434 * c2445;
-            let c2602: T = c2435 * c2452;
-            let c2603: T = c2601 + c2602;
-            let c2604: T = c50 * c2435;
-            let c2605: T = c52 * c2436;
-            let c2606: T = c2604 + c2605;
-            let c2607: T = c2435 * c2440;
-            let c2608: T = c2436 * c2447;
-            let c2609: T = c2607 + c2608;
-            let c2610: T = c132 * c2435;
-            let c2611: T = c134 * c2436;
-            let c2612: T = c2610 + c2611;
-            let c2613: T = c2435 * c2441;
-            let c2614: T = c2436 * c2448;
-            let c2615: T = c2613 + c2614;
-            let c2616: T = c2435 * c2442;
-            let c2617: T = c2436 * c2449;
-            let c2618: T = c2616 + c2617;
-            let c2619: T = c2435 * c2445;
-            let c2620: T = c2436 * c2452;
-            let c2621: T = c2619 + c2620;
-            let c2622: T = c50 * c2437;
-            let c2623: T = c2532 + c2622;
-            let c2624: T = c52 * c2438;
-            let c2625: T = c2623 + c2624;
-            let c2626: T = c50 * c2588;
-            let c2627: T = c2533 + c2626;
-            let c2628: T = c52 * c2606;
-            let c2629: T = c2627 + c2628;
-            let c2630: T = c2437 * c2440;
-            let c2631: T = c2536 + c2630;
-            let c2632: T = c2438 * c2447;
-            let c2633: T = c2631 + c2632;
-            let c2634: T = c2440 * c2588;
-            let c2635: T = c2538 + c2634;
-            let c2636: T = c2447 * c2606;
-            let c2637: T = c2635 + c2636;
-            let c2638: T = c2440 * c2591;
-            let c2639: T = c2540 + c2638;
-            let c2640: T = c2447 * c2609;
-            let c2641: T = c2639 + c2640;
-            let c2642: T = c132 * c2437;
-            let c2643: T = c2542 + c2642;
-            let c2644: T = c134 * c2438;
-            let c2645: T = c2643 + c2644;
-            let c2646: T = c132 * c2588;
-            let c2647: T = c2543 + c2646;
-            let c2648: T = c134 * c2606;
-            let c2649: T = c2647 + c2648;
-            let c2650: T = c132 * c2591;
-            let c2651: T = c2545 + c2650;
-            let c2652: T = c134 * c2609;
-            let c2653: T = c2651 + c2652;
-            let c2654: T = c132 * c2594;
-            let c2655: T = c2546 + c2654;
-            let c2656: T = c134 * c2612;
-            let c2657: T = c2655 + c2656;
-            let c2658: T = c2437 * c2441;
-            let c2659: T = c2549 + c2658;
-            let c2660: T = c2438 * c2448;
-            let c2661: T = c2659 + c2660;
-            let c2662: T = c2441 * c2588;
-            let c2663: T = c2551 + c2662;
-            let c2664: T = c2448 * c2606;
-            let c2665: T = c2663 + c2664;
-            let c2666: T = c2441 * c2591;
-            let c2667: T = c2553 + c2666;
-            let c2668: T = c2448 * c2609;
-            let c2669: T = c2667 + c2668;
-            let c2670: T = c2441 * c2594;
-            let c2671: T = c2555 + c2670;
-            let c2672: T = c2448 * c2612;
-            let c2673: T = c2671 + c2672;
-            let c2674: T = c2441 * c2597;
-            let c2675: T = c2557 + c2674;
-            let c2676: T = c2448 * c2615;
-            let c2677: T = c2675 + c2676;
-            let c2678: T = c2437 * c2442;
-            let c2679: T = c2560 + c2678;
-            let c2680: T = c2438 * c2449;
-            let c2681: T = c2679 + c2680;
-            let c2682: T = c2442 * c2588;
-            let c2683: T = c2562 + c2682;
-            let c2684: T = c2449 * c2606;
-            let c2685: T = c2683 + c2684;
-            let c2686: T = c2442 * c2591;
-            let c2687: T = c2564 + c2686;
-            let c2688: T = c2449 * c2609;
-            let c2689: T = c2687 + c2688;
-            let c2690: T = c2442 * c2594;
-            let c2691: T = c2566 + c2690;
-            let c2692: T = c2449 * c2612;
-            let c2693: T = c2691 + c2692;
-            let c2694: T = c2442 * c2597;
-            let c2695: T = c2568 + c2694;
-            let c2696: T = c2449 * c2615;
-            let c2697: T = c2695 + c2696;
-            let c2698: T = c2442 * c2600;
-            let c2699: T = c2570 + c2698;
-            let c2700: T = c2449 * c2618;
-            let c2701: T = c2699 + c2700;
-            let c2702: T = c2437 * c2445;
-            let c2703: T = c2573 + c2702;
-            let c2704: T = c2438 * c2452;
-            let c2705: T = c2703 + c2704;
-            let c2706: T = c2445 * c2588;
-            let c2707: T = c2575 + c2706;
-            let c2708: T = c2452 * c2606;
-            let c2709: T = c2707 + c2708;
-            let c2710: T = c2445 * c2591;
-            let c2711: T = c2577 + c2710;
-            let c2712: T = c2452 * c2609;
-            let c2713: T = c2711 + c2712;
-            let c2714: T = c2445 * c2594;
-            let c2715: T = c2579 + c2714;
-            let c2716: T = c2452 * c2612;
-            let c2717: T = c2715 + c2716;
-            let c2718: T = c2445 * c2597;
-            let c2719: T = c2581 + c2718;
-            let c2720: T = c2452 * c2615;
-            let c2721: T = c2719 + c2720;
-            let c2722: T = c2445 * c2600;
-            let c2723: T = c2583 + c2722;
-            let c2724: T = c2452 * c2618;
-            let c2725: T = c2723 + c2724;
-            let c2726: T = c2445 * c2603;
-            let c2727: T = c2585 + c2726;
-            let c2728: T = c2452 * c2621;
-            let c2729: T = c2727 + c2728;
-            let c2730: T = self.jac[10usize][0usize];
-            let c2731: T = self.jac[10usize][1usize];
-            let c2732: T = self.jac[10usize][2usize];
-            let c2733: T = self.jac[10usize][3usize];
-            let c2734: T = self.jac[10usize][4usize];
-            let c2735: T = self.jac[10usize][5usize];
-            let c2736: T = self.obs[10usize][0usize];
-            let c2737: T = self.obs[10usize][1usize];
-            let c2738: T = reference.track[10usize][0usize];
-            let c2739: T = reference.track[10usize][1usize];
-            let c2740: T = self.pen0_h[10usize][0usize];
-            let c2741: T = self.pen0_h[10usize][1usize];
-            let c2742: T = self.pen0_h[10usize][2usize];
-            let c2743: T = self.pen0_g[10usize][0usize];
-            let c2744: T = self.pen0_g[10usize][1usize];
-            let c2745: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2730;
+            let c2449: T = c2143 + self.jac[9][4];
+            let c2452: T = self.jac[9][5] + (c2146 + T::constant(0.7) * c2425);
+            let c2474: T = self.obs[9][0] - reference.track[9][0];
+            let c2478: T = T::constant(10.0) * c2440;
+            let c2491: T = T::constant(10.0) * c2441;
+            let c2502: T = T::constant(10.0) * c2442;
+            let c2515: T = T::constant(10.0) * c2445;
+            let c2530: T = self.obs[9][1] - reference.track[9][1];
+            let c2534: T = T::constant(10.0) * c2447;
+            let c2547: T = T::constant(10.0) * c2448;
+            let c2558: T = T::constant(10.0) * c2449;
+            let c2571: T = T::constant(10.0) * c2452;
+            let c2588: T = c50 * c2434 + c52 * c2435;
+            let c2591: T = c2434 * c2440 + c2435 * c2447;
+            let c2594: T = c132 * c2434 + c134 * c2435;
+            let c2597: T = c2434 * c2441 + c2435 * c2448;
+            let c2600: T = c2434 * c2442 + c2435 * c2449;
+            let c2606: T = c50 * c2435 + c52 * c2436;
+            let c2609: T = c2435 * c2440 + c2436 * c2447;
+            let c2612: T = c132 * c2435 + c134 * c2436;
+            let c2615: T = c2435 * c2441 + c2436 * c2448;
+            let c2618: T = c2435 * c2442 + c2436 * c2449;
+            let c2730: T = self.jac[10][0];
+            let c2731: T = self.jac[10][1];
+            let c2740: T = self.pen0_h[10][0];
+            let c2741: T = self.pen0_h[10][1];
+            let c2742: T = self.pen0_h[10][2];
+            let c2743: T = self.pen0_g[10][0];
+            let c2744: T = self.pen0_g[10][1];
+            let c2745: T = T::constant(0.1) * c2730;
             let c2746: T = c2440 + c2745;
             let c2747: T = c2441 + c2745;
-            let c2748: T = c2442 + c2732;
-            let c2749: T = <T as ::mpc_runtime::Scalar>::constant(0.7999999999999999)
-                * c2730;
-            let c2750: T = c2445 + c2749;
-            let c2751: T = c2733 + c2750;
-            let c2752: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2731;
+            let c2748: T = c2442 + self.jac[10][2];
+            let c2751: T = self.jac[10][3]
+                + (c2445 + T::constant(0.7999999999999999) * c2730);
+            let c2752: T = T::constant(0.1) * c2731;
             let c2753: T = c2447 + c2752;
             let c2754: T = c2448 + c2752;
-            let c2755: T = c2449 + c2734;
-            let c2756: T = <T as ::mpc_runtime::Scalar>::constant(0.7999999999999999)
-                * c2731;
-            let c2757: T = c2452 + c2756;
-            let c2758: T = c2735 + c2757;
-            let c2780: T = c2736 - c2738;
-            let c2781: T = c74 * c2780;
-            let c2782: T = c2625 + c2781;
-            let c2783: T = c77 + c2629;
-            let c2784: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2746;
-            let c2785: T = c2780 * c2784;
-            let c2786: T = c2633 + c2785;
-            let c2787: T = c50 * c2784;
-            let c2788: T = c2637 + c2787;
-            let c2789: T = c2746 * c2784;
-            let c2790: T = c2641 + c2789;
-            let c2791: T = c174 * c2780;
-            let c2792: T = c2645 + c2791;
-            let c2793: T = c177 + c2649;
-            let c2794: T = c174 * c2746;
-            let c2795: T = c2653 + c2794;
-            let c2796: T = c180 + c2657;
-            let c2797: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2747;
-            let c2798: T = c2780 * c2797;
-            let c2799: T = c2661 + c2798;
-            let c2800: T = c50 * c2797;
-            let c2801: T = c2665 + c2800;
-            let c2802: T = c2746 * c2797;
-            let c2803: T = c2669 + c2802;
-            let c2804: T = c132 * c2797;
-            let c2805: T = c2673 + c2804;
-            let c2806: T = c2747 * c2797;
-            let c2807: T = c2677 + c2806;
-            let c2808: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2748;
-            let c2809: T = c2780 * c2808;
-            let c2810: T = c2681 + c2809;
-            let c2811: T = c50 * c2808;
-            let c2812: T = c2685 + c2811;
-            let c2813: T = c2746 * c2808;
-            let c2814: T = c2689 + c2813;
-            let c2815: T = c132 * c2808;
-            let c2816: T = c2693 + c2815;
-            let c2817: T = c2747 * c2808;
-            let c2818: T = c2697 + c2817;
-            let c2819: T = c2748 * c2808;
-            let c2820: T = c2701 + c2819;
-            let c2821: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2751;
-            let c2822: T = c2780 * c2821;
-            let c2823: T = c2705 + c2822;
-            let c2824: T = c50 * c2821;
-            let c2825: T = c2709 + c2824;
-            let c2826: T = c2746 * c2821;
-            let c2827: T = c2713 + c2826;
-            let c2828: T = c132 * c2821;
-            let c2829: T = c2717 + c2828;
-            let c2830: T = c2747 * c2821;
-            let c2831: T = c2721 + c2830;
-            let c2832: T = c2748 * c2821;
-            let c2833: T = c2725 + c2832;
-            let c2834: T = c2751 * c2821;
-            let c2835: T = c2729 + c2834;
-            let c2836: T = c2737 - c2739;
-            let c2837: T = c86 * c2836;
-            let c2838: T = c2782 + c2837;
-            let c2839: T = c89 + c2783;
-            let c2840: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2753;
-            let c2841: T = c2836 * c2840;
-            let c2842: T = c2786 + c2841;
-            let c2843: T = c52 * c2840;
-            let c2844: T = c2788 + c2843;
-            let c2845: T = c2753 * c2840;
-            let c2846: T = c2790 + c2845;
-            let c2847: T = c202 * c2836;
-            let c2848: T = c2792 + c2847;
-            let c2849: T = c205 + c2793;
-            let c2850: T = c202 * c2753;
-            let c2851: T = c2795 + c2850;
-            let c2852: T = c209 + c2796;
-            let c2853: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2754;
-            let c2854: T = c2836 * c2853;
-            let c2855: T = c2799 + c2854;
-            let c2856: T = c52 * c2853;
-            let c2857: T = c2801 + c2856;
-            let c2858: T = c2753 * c2853;
-            let c2859: T = c2803 + c2858;
-            let c2860: T = c134 * c2853;
-            let c2861: T = c2805 + c2860;
-            let c2862: T = c2754 * c2853;
-            let c2863: T = c2807 + c2862;
-            let c2864: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2755;
-            let c2865: T = c2836 * c2864;
-            let c2866: T = c2810 + c2865;
-            let c2867: T = c52 * c2864;
-            let c2868: T = c2812 + c2867;
-            let c2869: T = c2753 * c2864;
-            let c2870: T = c2814 + c2869;
-            let c2871: T = c134 * c2864;
-            let c2872: T = c2816 + c2871;
-            let c2873: T = c2754 * c2864;
-            let c2874: T = c2818 + c2873;
-            let c2875: T = c2755 * c2864;
-            let c2876: T = c2820 + c2875;
-            let c2877: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c2758;
-            let c2878: T = c2836 * c2877;
-            let c2879: T = c2823 + c2878;
-            let c2880: T = c52 * c2877;
-            let c2881: T = c2825 + c2880;
-            let c2882: T = c2753 * c2877;
-            let c2883: T = c2827 + c2882;
-            let c2884: T = c134 * c2877;
-            let c2885: T = c2829 + c2884;
-            let c2886: T = c2754 * c2877;
-            let c2887: T = c2831 + c2886;
-            let c2888: T = c2755 * c2877;
-            let c2889: T = c2833 + c2888;
-            let c2890: T = c2758 * c2877;
-            let c2891: T = c2835 + c2890;
-            let c2892: T = c50 * c2740;
-            let c2893: T = c52 * c2741;
-            let c2894: T = c2892 + c2893;
-            let c2895: T = c2740 * c2746;
-            let c2896: T = c2741 * c2753;
-            let c2897: T = c2895 + c2896;
-            let c2898: T = c132 * c2740;
-            let c2899: T = c134 * c2741;
-            let c2900: T = c2898 + c2899;
-            let c2901: T = c2740 * c2747;
-            let c2902: T = c2741 * c2754;
-            let c2903: T = c2901 + c2902;
-            let c2904: T = c2740 * c2748;
-            let c2905: T = c2741 * c2755;
-            let c2906: T = c2904 + c2905;
-            let c2907: T = c2740 * c2751;
-            let c2908: T = c2741 * c2758;
-            let c2909: T = c2907 + c2908;
-            let c2910: T = c50 * c2741;
-            let c2911: T = c52 * c2742;
-            let c2912: T = c2910 + c2911;
-            let c2913: T = c2741 * c2746;
-            let c2914: T = c2742 * c2753;
-            let c2915: T = c2913 + c2914;
-            let c2916: T = c132 * c2741;
-            let c2917: T = c134 * c2742;
-            let c2918: T = c2916 + c2917;
-            let c2919: T = c2741 * c2747;
-            let c2920: T = c2742 * c2754;
-            let c2921: T = c2919 + c2920;
-            let c2922: T = c2741 * c2748;
-            let c2923: T = c2742 * c2755;
-            let c2924: T = c2922 + c2923;
-            let c2925: T = c2741 * c2751;
-            let c2926: T = c2742 * c2758;
-            let c2927: T = c2925 + c2926;
-            let c2928: T = c50 * c2743;
-            let c2929: T = c2838 + c2928;
-            let c2930: T = c52 * c2744;
-            let c2931: T = c2929 + c2930;
-            let c2932: T = c50 * c2894;
-            let c2933: T = c2839 + c2932;
-            let c2934: T = c52 * c2912;
-            let c2935: T = c2933 + c2934;
-            let c2936: T = c2743 * c2746;
-            let c2937: T = c2842 + c2936;
-            let c2938: T = c2744 * c2753;
-            let c2939: T = c2937 + c2938;
-            let c2940: T = c2746 * c2894;
-            let c2941: T = c2844 + c2940;
-            let c2942: T = c2753 * c2912;
-            let c2943: T = c2941 + c2942;
-            let c2944: T = c2746 * c2897;
-            let c2945: T = c2846 + c2944;
-            let c2946: T = c2753 * c2915;
-            let c2947: T = c2945 + c2946;
-            let c2948: T = c132 * c2743;
-            let c2949: T = c2848 + c2948;
-            let c2950: T = c134 * c2744;
-            let c2951: T = c2949 + c2950;
-            let c2952: T = c132 * c2894;
-            let c2953: T = c2849 + c2952;
-            let c2954: T = c134 * c2912;
-            let c2955: T = c2953 + c2954;
-            let c2956: T = c132 * c2897;
-            let c2957: T = c2851 + c2956;
-            let c2958: T = c134 * c2915;
-            let c2959: T = c2957 + c2958;
-            let c2960: T = c132 * c2900;
-            let c2961: T = c2852 + c2960;
-            let c2962: T = c134 * c2918;
-            let c2963: T = c2961 + c2962;
-            let c2964: T = c2743 * c2747;
-            let c2965: T = c2855 + c2964;
-            let c2966: T = c2744 * c2754;
-            let c2967: T = c2965 + c2966;
-            let c2968: T = c2747 * c2894;
-            let c2969: T = c2857 + c2968;
-            let c2970: T = c2754 * c2912;
-            let c2971: T = c2969 + c2970;
-            let c2972: T = c2747 * c2897;
-            let c2973: T = c2859 + c2972;
-            let c2974: T = c2754 * c2915;
-            let c2975: T = c2973 + c2974;
-            let c2976: T = c2747 * c2900;
-            let c2977: T = c2861 + c2976;
-            let c2978: T = c2754 * c2918;
-            let c2979: T = c2977 + c2978;
-            let c2980: T = c2747 * c2903;
-            let c2981: T = c2863 + c2980;
-            let c2982: T = c2754 * c2921;
-            let c2983: T = c2981 + c2982;
-            let c2984: T = c2743 * c2748;
-            let c2985: T = c2866 + c2984;
-            let c2986: T = c2744 * c2755;
-            let c2987: T = c2985 + c2986;
-            let c2988: T = c2748 * c2894;
-            let c2989: T = c2868 + c2988;
-            let c2990: T = c2755 * c2912;
-            let c2991: T = c2989 + c2990;
-            let c2992: T = c2748 * c2897;
-            let c2993: T = c2870 + c2992;
-            let c2994: T = c2755 * c2915;
-            let c2995: T = c2993 + c2994;
-            let c2996: T = c2748 * c2900;
-            let c2997: T = c2872 + c2996;
-            let c2998: T = c2755 * c2918;
-            let c2999: T = c2997 + c2998;
-            let c3000: T = c2748 * c2903;
-            let c3001: T = c2874 + c3000;
-            let c3002: T = c2755 * c2921;
-            let c3003: T = c3001 + c3002;
-            let c3004: T = c2748 * c2906;
-            let c3005: T = c2876 + c3004;
-            let c3006: T = c2755 * c2924;
-            let c3007: T = c3005 + c3006;
-            let c3008: T = c2743 * c2751;
-            let c3009: T = c2879 + c3008;
-            let c3010: T = c2744 * c2758;
-            let c3011: T = c3009 + c3010;
-            let c3012: T = c2751 * c2894;
-            let c3013: T = c2881 + c3012;
-            let c3014: T = c2758 * c2912;
-            let c3015: T = c3013 + c3014;
-            let c3016: T = c2751 * c2897;
-            let c3017: T = c2883 + c3016;
-            let c3018: T = c2758 * c2915;
-            let c3019: T = c3017 + c3018;
-            let c3020: T = c2751 * c2900;
-            let c3021: T = c2885 + c3020;
-            let c3022: T = c2758 * c2918;
-            let c3023: T = c3021 + c3022;
-            let c3024: T = c2751 * c2903;
-            let c3025: T = c2887 + c3024;
-            let c3026: T = c2758 * c2921;
-            let c3027: T = c3025 + c3026;
-            let c3028: T = c2751 * c2906;
-            let c3029: T = c2889 + c3028;
-            let c3030: T = c2758 * c2924;
-            let c3031: T = c3029 + c3030;
-            let c3032: T = c2751 * c2909;
-            let c3033: T = c2891 + c3032;
-            let c3034: T = c2758 * c2927;
-            let c3035: T = c3033 + c3034;
-            let c3036: T = self.jac[11usize][0usize];
-            let c3037: T = self.jac[11usize][1usize];
-            let c3038: T = self.jac[11usize][2usize];
-            let c3039: T = self.jac[11usize][3usize];
-            let c3040: T = self.jac[11usize][4usize];
-            let c3041: T = self.jac[11usize][5usize];
-            let c3042: T = self.obs[11usize][0usize];
-            let c3043: T = self.obs[11usize][1usize];
-            let c3044: T = reference.track[11usize][0usize];
-            let c3045: T = reference.track[11usize][1usize];
-            let c3046: T = self.pen0_h[11usize][0usize];
-            let c3047: T = self.pen0_h[11usize][1usize];
-            let c3048: T = self.pen0_h[11usize][2usize];
-            let c3049: T = self.pen0_g[11usize][0usize];
-            let c3050: T = self.pen0_g[11usize][1usize];
-            let c3051: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c3036;
+            let c2755: T = c2449 + self.jac[10][4];
+            let c2758: T = self.jac[10][5]
+                + (c2452 + T::constant(0.7999999999999999) * c2731);
+            let c2780: T = self.obs[10][0] - reference.track[10][0];
+            let c2784: T = T::constant(10.0) * c2746;
+            let c2797: T = T::constant(10.0) * c2747;
+            let c2808: T = T::constant(10.0) * c2748;
+            let c2821: T = T::constant(10.0) * c2751;
+            let c2836: T = self.obs[10][1] - reference.track[10][1];
+            let c2840: T = T::constant(10.0) * c2753;
+            let c2853: T = T::constant(10.0) * c2754;
+            let c2864: T = T::constant(10.0) * c2755;
+            let c2877: T = T::constant(10.0) * c2758;
+            let c2894: T = c50 * c2740 + c52 * c2741;
+            let c2897: T = c2740 * c2746 + c2741 * c2753;
+            let c2900: T = c132 * c2740 + c134 * c2741;
+            let c2903: T = c2740 * c2747 + c2741 * c2754;
+            let c2906: T = c2740 * c2748 + c2741 * c2755;
+            let c2912: T = c50 * c2741 + c52 * c2742;
+            let c2915: T = c2741 * c2746 + c2742 * c2753;
+            let c2918: T = c132 * c2741 + c134 * c2742;
+            let c2921: T = c2741 * c2747 + c2742 * c2754;
+            let c2924: T = c2741 * c2748 + c2742 * c2755;
+            let c3036: T = self.jac[11][0];
+            let c3037: T = self.jac[11][1];
+            let c3046: T = self.pen0_h[11][0];
+            let c3047: T = self.pen0_h[11][1];
+            let c3048: T = self.pen0_h[11][2];
+            let c3049: T = self.pen0_g[11][0];
+            let c3050: T = self.pen0_g[11][1];
+            let c3051: T = T::constant(0.1) * c3036;
             let c3052: T = c2746 + c3051;
             let c3053: T = c2747 + c3051;
-            let c3054: T = c2748 + c3038;
-            let c3055: T = <T as ::mpc_runtime::Scalar>::constant(0.8999999999999999)
-                * c3036;
-            let c3056: T = c2751 + c3055;
-            let c3057: T = c3039 + c3056;
-            let c3058: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c3037;
+            let c3054: T = c2748 + self.jac[11][2];
+            let c3057: T = self.jac[11][3]
+                + (c2751 + T::constant(0.8999999999999999) * c3036);
+            let c3058: T = T::constant(0.1) * c3037;
             let c3059: T = c2753 + c3058;
             let c3060: T = c2754 + c3058;
-            let c3061: T = c2755 + c3040;
-            let c3062: T = <T as ::mpc_runtime::Scalar>::constant(0.8999999999999999)
-                * c3037;
-            let c3063: T = c2758 + c3062;
-            let c3064: T = c3041 + c3063;
-            let c3086: T = c3042 - c3044;
-            let c3087: T = c74 * c3086;
-            let c3088: T = c2931 + c3087;
-            let c3089: T = c77 + c2935;
-            let c3090: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3052;
-            let c3091: T = c3086 * c3090;
-            let c3092: T = c2939 + c3091;
-            let c3093: T = c50 * c3090;
-            let c3094: T = c2943 + c3093;
-            let c3095: T = c3052 * c3090;
-            let c3096: T = c2947 + c3095;
-            let c3097: T = c174 * c3086;
-            let c3098: T = c2951 + c3097;
-            let c3099: T = c177 + c2955;
-            let c3100: T = c174 * c3052;
-            let c3101: T = c2959 + c3100;
-            let c3102: T = c180 + c2963;
-            let c3103: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3053;
-            let c3104: T = c3086 * c3103;
-            let c3105: T = c2967 + c3104;
-            let c3106: T = c50 * c3103;
-            let c3107: T = c2971 + c3106;
-            let c3108: T = c3052 * c3103;
-            let c3109: T = c2975 + c3108;
-            let c3110: T = c132 * c3103;
-            let c3111: T = c2979 + c3110;
-            let c3112: T = c3053 * c3103;
-            let c3113: T = c2983 + c3112;
-            let c3114: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3054;
-            let c3115: T = c3086 * c3114;
-            let c3116: T = c2987 + c3115;
-            let c3117: T = c50 * c3114;
-            let c3118: T = c2991 + c3117;
-            let c3119: T = c3052 * c3114;
-            let c3120: T = c2995 + c3119;
-            let c3121: T = c132 * c3114;
-            let c3122: T = c2999 + c3121;
-            let c3123: T = c3053 * c3114;
-            let c3124: T = c3003 + c3123;
-            let c3125: T = c3054 * c3114;
-            let c3126: T = c3007 + c3125;
-            let c3127: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3057;
-            let c3128: T = c3086 * c3127;
-            let c3129: T = c3011 + c3128;
-            let c3130: T = c50 * c3127;
-            let c3131: T = c3015 + c3130;
-            let c3132: T = c3052 * c3127;
-            let c3133: T = c3019 + c3132;
-            let c3134: T = c132 * c3127;
-            let c3135: T = c3023 + c3134;
-            let c3136: T = c3053 * c3127;
-            let c3137: T = c3027 + c3136;
-            let c3138: T = c3054 * c3127;
-            let c3139: T = c3031 + c3138;
-            let c3140: T = c3057 * c3127;
-            let c3141: T = c3035 + c3140;
-            let c3142: T = c3043 - c3045;
-            let c3143: T = c86 * c3142;
-            let c3144: T = c3088 + c3143;
-            let c3145: T = c89 + c3089;
-            let c3146: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3059;
-            let c3147: T = c3142 * c3146;
-            let c3148: T = c3092 + c3147;
-            let c3149: T = c52 * c3146;
-            let c3150: T = c3094 + c3149;
-            let c3151: T = c3059 * c3146;
-            let c3152: T = c3096 + c3151;
-            let c3153: T = c202 * c3142;
-            let c3154: T = c3098 + c3153;
-            let c3155: T = c205 + c3099;
-            let c3156: T = c202 * c3059;
-            let c3157: T = c3101 + c3156;
-            let c3158: T = c209 + c3102;
-            let c3159: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3060;
-            let c3160: T = c3142 * c3159;
-            let c3161: T = c3105 + c3160;
-            let c3162: T = c52 * c3159;
-            let c3163: T = c3107 + c3162;
-            let c3164: T = c3059 * c3159;
-            let c3165: T = c3109 + c3164;
-            let c3166: T = c134 * c3159;
-            let c3167: T = c3111 + c3166;
-            let c3168: T = c3060 * c3159;
-            let c3169: T = c3113 + c3168;
-            let c3170: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3061;
-            let c3171: T = c3142 * c3170;
-            let c3172: T = c3116 + c3171;
-            let c3173: T = c52 * c3170;
-            let c3174: T = c3118 + c3173;
-            let c3175: T = c3059 * c3170;
-            let c3176: T = c3120 + c3175;
-            let c3177: T = c134 * c3170;
-            let c3178: T = c3122 + c3177;
-            let c3179: T = c3060 * c3170;
-            let c3180: T = c3124 + c3179;
-            let c3181: T = c3061 * c3170;
-            let c3182: T = c3126 + c3181;
-            let c3183: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3064;
-            let c3184: T = c3142 * c3183;
-            let c3185: T = c3129 + c3184;
-            let c3186: T = c52 * c3183;
-            let c3187: T = c3131 + c3186;
-            let c3188: T = c3059 * c3183;
-            let c3189: T = c3133 + c3188;
-            let c3190: T = c134 * c3183;
-            let c3191: T = c3135 + c3190;
-            let c3192: T = c3060 * c3183;
-            let c3193: T = c3137 + c3192;
-            let c3194: T = c3061 * c3183;
-            let c3195: T = c3139 + c3194;
-            let c3196: T = c3064 * c3183;
-            let c3197: T = c3141 + c3196;
-            let c3198: T = c50 * c3046;
-            let c3199: T = c52 * c3047;
-            let c3200: T = c3198 + c3199;
-            let c3201: T = c3046 * c3052;
-            let c3202: T = c3047 * c3059;
-            let c3203: T = c3201 + c3202;
-            let c3204: T = c132 * c3046;
-            let c3205: T = c134 * c3047;
-            let c3206: T = c3204 + c3205;
-            let c3207: T = c3046 * c3053;
-            let c3208: T = c3047 * c3060;
-            let c3209: T = c3207 + c3208;
-            let c3210: T = c3046 * c3054;
-            let c3211: T = c3047 * c3061;
-            let c3212: T = c3210 + c3211;
-            let c3213: T = c3046 * c3057;
-            let c3214: T = c3047 * c3064;
-            let c3215: T = c3213 + c3214;
-            let c3216: T = c50 * c3047;
-            let c3217: T = c52 * c3048;
-            let c3218: T = c3216 + c3217;
-            let c3219: T = c3047 * c3052;
-            let c3220: T = c3048 * c3059;
-            let c3221: T = c3219 + c3220;
-            let c3222: T = c132 * c3047;
-            let c3223: T = c134 * c3048;
-            let c3224: T = c3222 + c3223;
-            let c3225: T = c3047 * c3053;
-            let c3226: T = c3048 * c3060;
-            let c3227: T = c3225 + c3226;
-            let c3228: T = c3047 * c3054;
-            let c3229: T = c3048 * c3061;
-            let c3230: T = c3228 + c3229;
-            let c3231: T = c3047 * c3057;
-            let c3232: T = c3048 * c3064;
-            let c3233: T = c3231 + c3232;
-            let c3234: T = c50 * c3049;
-            let c3235: T = c3144 + c3234;
-            let c3236: T = c52 * c3050;
-            let c3237: T = c3235 + c3236;
-            let c3238: T = c50 * c3200;
-            let c3239: T = c3145 + c3238;
-            let c3240: T = c52 * c3218;
-            let c3241: T = c3239 + c3240;
-            let c3242: T = c3049 * c3052;
-            let c3243: T = c3148 + c3242;
-            let c3244: T = c3050 * c3059;
-            let c3245: T = c3243 + c3244;
-            let c3246: T = c3052 * c3200;
-            let c3247: T = c3150 + c3246;
-            let c3248: T = c3059 * c3218;
-            let c3249: T = c3247 + c3248;
-            let c3250: T = c3052 * c3203;
-            let c3251: T = c3152 + c3250;
-            let c3252: T = c3059 * c3221;
-            let c3253: T = c3251 + c3252;
-            let c3254: T = c132 * c3049;
-            let c3255: T = c3154 + c3254;
-            let c3256: T = c134 * c3050;
-            let c3257: T = c3255 + c3256;
-            let c3258: T = c132 * c3200;
-            let c3259: T = c3155 + c3258;
-            let c3260: T = c134 * c3218;
-            let c3261: T = c3259 + c3260;
-            let c3262: T = c132 * c3203;
-            let c3263: T = c3157 + c3262;
-            let c3264: T = c134 * c3221;
-            let c3265: T = c3263 + c3264;
-            let c3266: T = c132 * c3206;
-            let c3267: T = c3158 + c3266;
-            let c3268: T = c134 * c3224;
-            let c3269: T = c3267 + c3268;
-            let c3270: T = c3049 * c3053;
-            let c3271: T = c3161 + c3270;
-            let c3272: T = c3050 * c3060;
-            let c3273: T = c3271 + c3272;
-            let c3274: T = c3053 * c3200;
-            let c3275: T = c3163 + c3274;
-            let c3276: T = c3060 * c3218;
-            let c3277: T = c3275 + c3276;
-            let c3278: T = c3053 * c3203;
-            let c3279: T = c3165 + c3278;
-            let c3280: T = c3060 * c3221;
-            let c3281: T = c3279 + c3280;
-            let c3282: T = c3053 * c3206;
-            let c3283: T = c3167 + c3282;
-            let c3284: T = c3060 * c3224;
-            let c3285: T = c3283 + c3284;
-            let c3286: T = c3053 * c3209;
-            let c3287: T = c3169 + c3286;
-            let c3288: T = c3060 * c3227;
-            let c3289: T = c3287 + c3288;
-            let c3290: T = c3049 * c3054;
-            let c3291: T = c3172 + c3290;
-            let c3292: T = c3050 * c3061;
-            let c3293: T = c3291 + c3292;
-            let c3294: T = c3054 * c3200;
-            let c3295: T = c3174 + c3294;
-            let c3296: T = c3061 * c3218;
-            let c3297: T = c3295 + c3296;
-            let c3298: T = c3054 * c3203;
-            let c3299: T = c3176 + c3298;
-            let c3300: T = c3061 * c3221;
-            let c3301: T = c3299 + c3300;
-            let c3302: T = c3054 * c3206;
-            let c3303: T = c3178 + c3302;
-            let c3304: T = c3061 * c3224;
-            let c3305: T = c3303 + c3304;
-            let c3306: T = c3054 * c3209;
-            let c3307: T = c3180 + c3306;
-            let c3308: T = c3061 * c3227;
-            let c3309: T = c3307 + c3308;
-            let c3310: T = c3054 * c3212;
-            let c3311: T = c3182 + c3310;
-            let c3312: T = c3061 * c3230;
-            let c3313: T = c3311 + c3312;
-            let c3314: T = c3049 * c3057;
-            let c3315: T = c3185 + c3314;
-            let c3316: T = c3050 * c3064;
-            let c3317: T = c3315 + c3316;
-            let c3318: T = c3057 * c3200;
-            let c3319: T = c3187 + c3318;
-            let c3320: T = c3064 * c3218;
-            let c3321: T = c3319 + c3320;
-            let c3322: T = c3057 * c3203;
-            let c3323: T = c3189 + c3322;
-            let c3324: T = c3064 * c3221;
-            let c3325: T = c3323 + c3324;
-            let c3326: T = c3057 * c3206;
-            let c3327: T = c3191 + c3326;
-            let c3328: T = c3064 * c3224;
-            let c3329: T = c3327 + c3328;
-            let c3330: T = c3057 * c3209;
-            let c3331: T = c3193 + c3330;
-            let c3332: T = c3064 * c3227;
-            let c3333: T = c3331 + c3332;
-            let c3334: T = c3057 * c3212;
-            let c3335: T = c3195 + c3334;
-            let c3336: T = c3064 * c3230;
-            let c3337: T = c3335 + c3336;
-            let c3338: T = c3057 * c3215;
-            let c3339: T = c3197 + c3338;
-            let c3340: T = c3064 * c3233;
-            let c3341: T = c3339 + c3340;
-            let c3342: T = self.jac[12usize][0usize];
-            let c3343: T = self.jac[12usize][1usize];
-            let c3344: T = self.jac[12usize][2usize];
-            let c3345: T = self.jac[12usize][3usize];
-            let c3346: T = self.jac[12usize][4usize];
-            let c3347: T = self.jac[12usize][5usize];
-            let c3348: T = self.obs[12usize][0usize];
-            let c3349: T = self.obs[12usize][1usize];
-            let c3350: T = reference.track[12usize][0usize];
-            let c3351: T = reference.track[12usize][1usize];
-            let c3352: T = self.pen0_h[12usize][0usize];
-            let c3353: T = self.pen0_h[12usize][1usize];
-            let c3354: T = self.pen0_h[12usize][2usize];
-            let c3355: T = self.pen0_g[12usize][0usize];
-            let c3356: T = self.pen0_g[12usize][1usize];
-            let c3357: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c3342;
+            let c3061: T = c2755 + self.jac[11][4];
+            let c3064: T = self.jac[11][5]
+                + (c2758 + T::constant(0.8999999999999999) * c3037);
+            let c3086: T = self.obs[11][0] - reference.track[11][0];
+            let c3090: T = T::constant(10.0) * c3052;
+            let c3103: T = T::constant(10.0) * c3053;
+            let c3114: T = T::constant(10.0) * c3054;
+            let c3127: T = T::constant(10.0) * c3057;
+            let c3142: T = self.obs[11][1] - reference.track[11][1];
+            let c3146: T = T::constant(10.0) * c3059;
+            let c3159: T = T::constant(10.0) * c3060;
+            let c3170: T = T::constant(10.0) * c3061;
+            let c3183: T = T::constant(10.0) * c3064;
+            let c3200: T = c50 * c3046 + c52 * c3047;
+            let c3203: T = c3046 * c3052 + c3047 * c3059;
+            let c3206: T = c132 * c3046 + c134 * c3047;
+            let c3209: T = c3046 * c3053 + c3047 * c3060;
+            let c3212: T = c3046 * c3054 + c3047 * c3061;
+            let c3218: T = c50 * c3047 + c52 * c3048;
+            let c3221: T = c3047 * c3052 + c3048 * c3059;
+            let c3224: T = c132 * c3047 + c134 * c3048;
+            let c3227: T = c3047 * c3053 + c3048 * c3060;
+            let c3230: T = c3047 * c3054 + c3048 * c3061;
+            let c3342: T = self.jac[12][0];
+            let c3343: T = self.jac[12][1];
+            let c3352: T = self.pen0_h[12][0];
+            let c3353: T = self.pen0_h[12][1];
+            let c3354: T = self.pen0_h[12][2];
+            let c3355: T = self.pen0_g[12][0];
+            let c3356: T = self.pen0_g[12][1];
+            let c3357: T = T::constant(0.1) * c3342;
             let c3358: T = c3052 + c3357;
             let c3359: T = c3053 + c3357;
-            let c3360: T = c3054 + c3344;
-            let c3361: T = <T as ::mpc_runtime::Scalar>::constant(0.9999999999999999)
-                * c3342;
-            let c3362: T = c3057 + c3361;
-            let c3363: T = c3345 + c3362;
-            let c3364: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c3343;
+            let c3360: T = c3054 + self.jac[12][2];
+            let c3363: T = self.jac[12][3]
+                + (c3057 + T::constant(0.9999999999999999) * c3342);
+            let c3364: T = T::constant(0.1) * c3343;
             let c3365: T = c3059 + c3364;
             let c3366: T = c3060 + c3364;
-            let c3367: T = c3061 + c3346;
-            let c3368: T = <T as ::mpc_runtime::Scalar>::constant(0.9999999999999999)
-                * c3343;
-            let c3369: T = c3064 + c3368;
-            let c3370: T = c3347 + c3369;
-            let c3392: T = c3348 - c3350;
-            let c3393: T = c74 * c3392;
-            let c3394: T = c3237 + c3393;
-            let c3395: T = c77 + c3241;
-            let c3396: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3358;
-            let c3397: T = c3392 * c3396;
-            let c3398: T = c3245 + c3397;
-            let c3399: T = c50 * c3396;
-            let c3400: T = c3249 + c3399;
-            let c3401: T = c3358 * c3396;
-            let c3402: T = c3253 + c3401;
-            let c3403: T = c174 * c3392;
-            let c3404: T = c3257 + c3403;
-            let c3405: T = c177 + c3261;
-            let c3406: T = c174 * c3358;
-            let c3407: T = c3265 + c3406;
-            let c3408: T = c180 + c3269;
-            let c3409: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3359;
-            let c3410: T = c3392 * c3409;
-            let c3411: T = c3273 + c3410;
-            let c3412: T = c50 * c3409;
-            let c3413: T = c3277 + c3412;
-            let c3414: T = c3358 * c3409;
-            let c3415: T = c3281 + c3414;
-            let c3416: T = c132 * c3409;
-            let c3417: T = c3285 + c3416;
-            let c3418: T = c3359 * c3409;
-            let c3419: T = c3289 + c3418;
-            let c3420: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3360;
-            let c3421: T = c3392 * c3420;
-            let c3422: T = c3293 + c3421;
-            let c3423: T = c50 * c3420;
-            let c3424: T = c3297 + c3423;
-            let c3425: T = c3358 * c3420;
-            let c3426: T = c3301 + c3425;
-            let c3427: T = c132 * c3420;
-            let c3428: T = c3305 + c3427;
-            let c3429: T = c3359 * c3420;
-            let c3430: T = c3309 + c3429;
-            let c3431: T = c3360 * c3420;
-            let c3432: T = c3313 + c3431;
-            let c3433: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3363;
-            let c3434: T = c3392 * c3433;
-            let c3435: T = c3317 + c3434;
-            let c3436: T = c50 * c3433;
-            let c3437: T = c3321 + c3436;
-            let c3438: T = c3358 * c3433;
-            let c3439: T = c3325 + c3438;
-            let c3440: T = c132 * c3433;
-            let c3441: T = c3329 + c3440;
-            let c3442: T = c3359 * c3433;
-            let c3443: T = c3333 + c3442;
-            let c3444: T = c3360 * c3433;
-            let c3445: T = c3337 + c3444;
-            let c3446: T = c3363 * c3433;
-            let c3447: T = c3341 + c3446;
-            let c3448: T = c3349 - c3351;
-            let c3449: T = c86 * c3448;
-            let c3450: T = c3394 + c3449;
-            let c3451: T = c89 + c3395;
-            let c3452: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3365;
-            let c3453: T = c3448 * c3452;
-            let c3454: T = c3398 + c3453;
-            let c3455: T = c52 * c3452;
-            let c3456: T = c3400 + c3455;
-            let c3457: T = c3365 * c3452;
-            let c3458: T = c3402 + c3457;
-            let c3459: T = c202 * c3448;
-            let c3460: T = c3404 + c3459;
-            let c3461: T = c205 + c3405;
-            let c3462: T = c202 * c3365;
-            let c3463: T = c3407 + c3462;
-            let c3464: T = c209 + c3408;
-            let c3465: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3366;
-            let c3466: T = c3448 * c3465;
-            let c3467: T = c3411 + c3466;
-            let c3468: T = c52 * c3465;
-            let c3469: T = c3413 + c3468;
-            let c3470: T = c3365 * c3465;
-            let c3471: T = c3415 + c3470;
-            let c3472: T = c134 * c3465;
-            let c3473: T = c3417 + c3472;
-            let c3474: T = c3366 * c3465;
-            let c3475: T = c3419 + c3474;
-            let c3476: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3367;
-            let c3477: T = c3448 * c3476;
-            let c3478: T = c3422 + c3477;
-            let c3479: T = c52 * c3476;
-            let c3480: T = c3424 + c3479;
-            let c3481: T = c3365 * c3476;
-            let c3482: T = c3426 + c3481;
-            let c3483: T = c134 * c3476;
-            let c3484: T = c3428 + c3483;
-            let c3485: T = c3366 * c3476;
-            let c3486: T = c3430 + c3485;
-            let c3487: T = c3367 * c3476;
-            let c3488: T = c3432 + c3487;
-            let c3489: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3370;
-            let c3490: T = c3448 * c3489;
-            let c3491: T = c3435 + c3490;
-            let c3492: T = c52 * c3489;
-            let c3493: T = c3437 + c3492;
-            let c3494: T = c3365 * c3489;
-            let c3495: T = c3439 + c3494;
-            let c3496: T = c134 * c3489;
-            let c3497: T = c3441 + c3496;
-            let c3498: T = c3366 * c3489;
-            let c3499: T = c3443 + c3498;
-            let c3500: T = c3367 * c3489;
-            let c3501: T = c3445 + c3500;
-            let c3502: T = c3370 * c3489;
-            let c3503: T = c3447 + c3502;
-            let c3504: T = c50 * c3352;
-            let c3505: T = c52 * c3353;
-            let c3506: T = c3504 + c3505;
-            let c3507: T = c3352 * c3358;
-            let c3508: T = c3353 * c3365;
-            let c3509: T = c3507 + c3508;
-            let c3510: T = c132 * c3352;
-            let c3511: T = c134 * c3353;
-            let c3512: T = c3510 + c3511;
-            let c3513: T = c3352 * c3359;
-            let c3514: T = c3353 * c3366;
-            let c3515: T = c3513 + c3514;
-            let c3516: T = c3352 * c3360;
-            let c3517: T = c3353 * c3367;
-            let c3518: T = c3516 + c3517;
-            let c3519: T = c3352 * c3363;
-            let c3520: T = c3353 * c3370;
-            let c3521: T = c3519 + c3520;
-            let c3522: T = c50 * c3353;
-            let c3523: T = c52 * c3354;
-            let c3524: T = c3522 + c3523;
-            let c3525: T = c3353 * c3358;
-            let c3526: T = c3354 * c3365;
-            let c3527: T = c3525 + c3526;
-            let c3528: T = c132 * c3353;
-            let c3529: T = c134 * c3354;
-            let c3530: T = c3528 + c3529;
-            let c3531: T = c3353 * c3359;
-            let c3532: T = c3354 * c3366;
-            let c3533: T = c3531 + c3532;
-            let c3534: T = c3353 * c3360;
-            let c3535: T = c3354 * c3367;
-            let c3536: T = c3534 + c3535;
-            let c3537: T = c3353 * c3363;
-            let c3538: T = c3354 * c3370;
-            let c3539: T = c3537 + c3538;
-            let c3540: T = c50 * c3355;
-            let c3541: T = c3450 + c3540;
-            let c3542: T = c52 * c3356;
-            let c3543: T = c3541 + c3542;
-            let c3544: T = c50 * c3506;
-            let c3545: T = c3451 + c3544;
-            let c3546: T = c52 * c3524;
-            let c3547: T = c3545 + c3546;
-            let c3548: T = c3355 * c3358;
-            let c3549: T = c3454 + c3548;
-            let c3550: T = c3356 * c3365;
-            let c3551: T = c3549 + c3550;
-            let c3552: T = c3358 * c3506;
-            let c3553: T = c3456 + c3552;
-            let c3554: T = c3365 * c3524;
-            let c3555: T = c3553 + c3554;
-            let c3556: T = c3358 * c3509;
-            let c3557: T = c3458 + c3556;
-            let c3558: T = c3365 * c3527;
-            let c3559: T = c3557 + c3558;
-            let c3560: T = c132 * c3355;
-            let c3561: T = c3460 + c3560;
-            let c3562: T = c134 * c3356;
-            let c3563: T = c3561 + c3562;
-            let c3564: T = c132 * c3506;
-            let c3565: T = c3461 + c3564;
-            let c3566: T = c134 * c3524;
-            let c3567: T = c3565 + c3566;
-            let c3568: T = c132 * c3509;
-            let c3569: T = c3463 + c3568;
-            let c3570: T = c134 * c3527;
-            let c3571: T = c3569 + c3570;
-            let c3572: T = c132 * c3512;
-            let c3573: T = c3464 + c3572;
-            let c3574: T = c134 * c3530;
-            let c3575: T = c3573 + c3574;
-            let c3576: T = c3355 * c3359;
-            let c3577: T = c3467 + c3576;
-            let c3578: T = c3356 * c3366;
-            let c3579: T = c3577 + c3578;
-            let c3580: T = c3359 * c3506;
-            let c3581: T = c3469 + c3580;
-            let c3582: T = c3366 * c3524;
-            let c3583: T = c3581 + c3582;
-            let c3584: T = c3359 * c3509;
-            let c3585: T = c3471 + c3584;
-            let c3586: T = c3366 * c3527;
-            let c3587: T = c3585 + c3586;
-            let c3588: T = c3359 * c3512;
-            let c3589: T = c3473 + c3588;
-            let c3590: T = c3366 * c3530;
-            let c3591: T = c3589 + c3590;
-            let c3592: T = c3359 * c3515;
-            let c3593: T = c3475 + c3592;
-            let c3594: T = c3366 * c3533;
-            let c3595: T = c3593 + c3594;
-            let c3596: T = c3355 * c3360;
-            let c3597: T = c3478 + c3596;
-            let c3598: T = c3356 * c3367;
-            let c3599: T = c3597 + c3598;
-            let c3600: T = c3360 * c3506;
-            let c3601: T = c3480 + c3600;
-            let c3602: T = c3367 * c3524;
-            let c3603: T = c3601 + c3602;
-            let c3604: T = c3360 * c3509;
-            let c3605: T = c3482 + c3604;
-            let c3606: T = c3367 * c3527;
-            let c3607: T = c3605 + c3606;
-            let c3608: T = c3360 * c3512;
-            let c3609: T = c3484 + c3608;
-            let c3610: T = c3367 * c3530;
-            let c3611: T = c3609 + c3610;
-            let c3612: T = c3360 * c3515;
-            let c3613: T = c3486 + c3612;
-            let c3614: T = c3367 * c3533;
-            let c3615: T = c3613 + c3614;
-            let c3616: T = c3360 * c3518;
-            let c3617: T = c3488 + c3616;
-            let c3618: T = c3367 * c3536;
-            let c3619: T = c3617 + c3618;
-            let c3620: T = c3355 * c3363;
-            let c3621: T = c3491 + c3620;
-            let c3622: T = c3356 * c3370;
-            let c3623: T = c3621 + c3622;
-            let c3624: T = c3363 * c3506;
-            let c3625: T = c3493 + c3624;
-            let c3626: T = c3370 * c3524;
-            let c3627: T = c3625 + c3626;
-            let c3628: T = c3363 * c3509;
-            let c3629: T = c3495 + c3628;
-            let c3630: T = c3370 * c3527;
-            let c3631: T = c3629 + c3630;
-            let c3632: T = c3363 * c3512;
-            let c3633: T = c3497 + c3632;
-            let c3634: T = c3370 * c3530;
-            let c3635: T = c3633 + c3634;
-            let c3636: T = c3363 * c3515;
-            let c3637: T = c3499 + c3636;
-            let c3638: T = c3370 * c3533;
-            let c3639: T = c3637 + c3638;
-            let c3640: T = c3363 * c3518;
-            let c3641: T = c3501 + c3640;
-            let c3642: T = c3370 * c3536;
-            let c3643: T = c3641 + c3642;
-            let c3644: T = c3363 * c3521;
-            let c3645: T = c3503 + c3644;
-            let c3646: T = c3370 * c3539;
-            let c3647: T = c3645 + c3646;
-            let c3648: T = self.jac[13usize][0usize];
-            let c3649: T = self.jac[13usize][1usize];
-            let c3650: T = self.jac[13usize][2usize];
-            let c3651: T = self.jac[13usize][3usize];
-            let c3652: T = self.jac[13usize][4usize];
-            let c3653: T = self.jac[13usize][5usize];
-            let c3654: T = self.obs[13usize][0usize];
-            let c3655: T = self.obs[13usize][1usize];
-            let c3656: T = reference.track[13usize][0usize];
-            let c3657: T = reference.track[13usize][1usize];
-            let c3658: T = self.pen0_h[13usize][0usize];
-            let c3659: T = self.pen0_h[13usize][1usize];
-            let c3660: T = self.pen0_h[13usize][2usize];
-            let c3661: T = self.pen0_g[13usize][0usize];
-            let c3662: T = self.pen0_g[13usize][1usize];
-            let c3663: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c3648;
+            let c3367: T = c3061 + self.jac[12][4];
+            let c3370: T = self.jac[12][5]
+                + (c3064 + T::constant(0.9999999999999999) * c3343);
+            let c3392: T = self.obs[12][0] - reference.track[12][0];
+            let c3396: T = T::constant(10.0) * c3358;
+            let c3409: T = T::constant(10.0) * c3359;
+            let c3420: T = T::constant(10.0) * c3360;
+            let c3433: T = T::constant(10.0) * c3363;
+            let c3448: T = self.obs[12][1] - reference.track[12][1];
+            let c3452: T = T::constant(10.0) * c3365;
+            let c3465: T = T::constant(10.0) * c3366;
+            let c3476: T = T::constant(10.0) * c3367;
+            let c3489: T = T::constant(10.0) * c3370;
+            let c3506: T = c50 * c3352 + c52 * c3353;
+            let c3509: T = c3352 * c3358 + c3353 * c3365;
+            let c3512: T = c132 * c3352 + c134 * c3353;
+            let c3515: T = c3352 * c3359 + c3353 * c3366;
+            let c3518: T = c3352 * c3360 + c3353 * c3367;
+            let c3524: T = c50 * c3353 + c52 * c3354;
+            let c3527: T = c3353 * c3358 + c3354 * c3365;
+            let c3530: T = c132 * c3353 + c134 * c3354;
+            let c3533: T = c3353 * c3359 + c3354 * c3366;
+            let c3536: T = c3353 * c3360 + c3354 * c3367;
+            let c3648: T = self.jac[13][0];
+            let c3649: T = self.jac[13][1];
+            let c3658: T = self.pen0_h[13][0];
+            let c3659: T = self.pen0_h[13][1];
+            let c3660: T = self.pen0_h[13][2];
+            let c3661: T = self.pen0_g[13][0];
+            let c3662: T = self.pen0_g[13][1];
+            let c3663: T = T::constant(0.1) * c3648;
             let c3664: T = c3358 + c3663;
             let c3665: T = c3359 + c3663;
-            let c3666: T = c3360 + c3650;
-            let c3667: T = <T as ::mpc_runtime::Scalar>::constant(1.0999999999999999)
-                * c3648;
-            let c3668: T = c3363 + c3667;
-            let c3669: T = c3651 + c3668;
-            let c3670: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c3649;
+            let c3666: T = c3360 + self.jac[13][2];
+            let c3669: T = self.jac[13][3]
+                + (c3363 + T::constant(1.0999999999999999) * c3648);
+            let c3670: T = T::constant(0.1) * c3649;
             let c3671: T = c3365 + c3670;
             let c3672: T = c3366 + c3670;
-            let c3673: T = c3367 + c3652;
-            let c3674: T = <T as ::mpc_runtime::Scalar>::constant(1.0999999999999999)
-                * c3649;
-            let c3675: T = c3370 + c3674;
-            let c3676: T = c3653 + c3675;
-            let c3698: T = c3654 - c3656;
-            let c3699: T = c74 * c3698;
-            let c3700: T = c3543 + c3699;
-            let c3701: T = c77 + c3547;
-            let c3702: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3664;
-            let c3703: T = c3698 * c3702;
-            let c3704: T = c3551 + c3703;
-            let c3705: T = c50 * c3702;
-            let c3706: T = c3555 + c3705;
-            let c3707: T = c3664 * c3702;
-            let c3708: T = c3559 + c3707;
-            let c3709: T = c174 * c3698;
-            let c3710: T = c3563 + c3709;
-            let c3711: T = c177 + c3567;
-            let c3712: T = c174 * c3664;
-            let c3713: T = c3571 + c3712;
-            let c3714: T = c180 + c3575;
-            let c3715: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3665;
-            let c3716: T = c3698 * c3715;
-            let c3717: T = c3579 + c3716;
-            let c3718: T = c50 * c3715;
-            let c3719: T = c3583 + c3718;
-            let c3720: T = c3664 * c3715;
-            let c3721: T = c3587 + c3720;
-            let c3722: T = c132 * c3715;
-            let c3723: T = c3591 + c3722;
-            let c3724: T = c3665 * c3715;
-            let c3725: T = c3595 + c3724;
-            let c3726: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3666;
-            let c3727: T = c3698 * c3726;
-            let c3728: T = c3599 + c3727;
-            let c3729: T = c50 * c3726;
-            let c3730: T = c3603 + c3729;
-            let c3731: T = c3664 * c3726;
-            let c3732: T = c3607 + c3731;
-            let c3733: T = c132 * c3726;
-            let c3734: T = c3611 + c3733;
-            let c3735: T = c3665 * c3726;
-            let c3736: T = c3615 + c3735;
-            let c3737: T = c3666 * c3726;
-            let c3738: T = c3619 + c3737;
-            let c3739: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3669;
-            let c3740: T = c3698 * c3739;
-            let c3741: T = c3623 + c3740;
-            let c3742: T = c50 * c3739;
-            let c3743: T = c3627 + c3742;
-            let c3744: T = c3664 * c3739;
-            let c3745: T = c3631 + c3744;
-            let c3746: T = c132 * c3739;
-            let c3747: T = c3635 + c3746;
-            let c3748: T = c3665 * c3739;
-            let c3749: T = c3639 + c3748;
-            let c3750: T = c3666 * c3739;
-            let c3751: T = c3643 + c3750;
-            let c3752: T = c3669 * c3739;
-            let c3753: T = c3647 + c3752;
-            let c3754: T = c3655 - c3657;
-            let c3755: T = c86 * c3754;
-            let c3756: T = c3700 + c3755;
-            let c3757: T = c89 + c3701;
-            let c3758: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3671;
-            let c3759: T = c3754 * c3758;
-            let c3760: T = c3704 + c3759;
-            let c3761: T = c52 * c3758;
-            let c3762: T = c3706 + c3761;
-            let c3763: T = c3671 * c3758;
-            let c3764: T = c3708 + c3763;
-            let c3765: T = c202 * c3754;
-            let c3766: T = c3710 + c3765;
-            let c3767: T = c205 + c3711;
-            let c3768: T = c202 * c3671;
-            let c3769: T = c3713 + c3768;
-            let c3770: T = c209 + c3714;
-            let c3771: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3672;
-            let c3772: T = c3754 * c3771;
-            let c3773: T = c3717 + c3772;
-            let c3774: T = c52 * c3771;
-            let c3775: T = c3719 + c3774;
-            let c3776: T = c3671 * c3771;
-            let c3777: T = c3721 + c3776;
-            let c3778: T = c134 * c3771;
-            let c3779: T = c3723 + c3778;
-            let c3780: T = c3672 * c3771;
-            let c3781: T = c3725 + c3780;
-            let c3782: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3673;
-            let c3783: T = c3754 * c3782;
-            let c3784: T = c3728 + c3783;
-            let c3785: T = c52 * c3782;
-            let c3786: T = c3730 + c3785;
-            let c3787: T = c3671 * c3782;
-            let c3788: T = c3732 + c3787;
-            let c3789: T = c134 * c3782;
-            let c3790: T = c3734 + c3789;
-            let c3791: T = c3672 * c3782;
-            let c3792: T = c3736 + c3791;
-            let c3793: T = c3673 * c3782;
-            let c3794: T = c3738 + c3793;
-            let c3795: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3676;
-            let c3796: T = c3754 * c3795;
-            let c3797: T = c3741 + c3796;
-            let c3798: T = c52 * c3795;
-            let c3799: T = c3743 + c3798;
-            let c3800: T = c3671 * c3795;
-            let c3801: T = c3745 + c3800;
-            let c3802: T = c134 * c3795;
-            let c3803: T = c3747 + c3802;
-            let c3804: T = c3672 * c3795;
-            let c3805: T = c3749 + c3804;
-            let c3806: T = c3673 * c3795;
-            let c3807: T = c3751 + c3806;
-            let c3808: T = c3676 * c3795;
-            let c3809: T = c3753 + c3808;
-            let c3810: T = c50 * c3658;
-            let c3811: T = c52 * c3659;
-            let c3812: T = c3810 + c3811;
-            let c3813: T = c3658 * c3664;
-            let c3814: T = c3659 * c3671;
-            let c3815: T = c3813 + c3814;
-            let c3816: T = c132 * c3658;
-            let c3817: T = c134 * c3659;
-            let c3818: T = c3816 + c3817;
-            let c3819: T = c3658 * c3665;
-            let c3820: T = c3659 * c3672;
-            let c3821: T = c3819 + c3820;
-            let c3822: T = c3658 * c3666;
-            let c3823: T = c3659 * c3673;
-            let c3824: T = c3822 + c3823;
-            let c3825: T = c3658 * c3669;
-            let c3826: T = c3659 * c3676;
-            let c3827: T = c3825 + c3826;
-            let c3828: T = c50 * c3659;
-            let c3829: T = c52 * c3660;
-            let c3830: T = c3828 + c3829;
-            let c3831: T = c3659 * c3664;
-            let c3832: T = c3660 * c3671;
-            let c3833: T = c3831 + c3832;
-            let c3834: T = c132 * c3659;
-            let c3835: T = c134 * c3660;
-            let c3836: T = c3834 + c3835;
-            let c3837: T = c3659 * c3665;
-            let c3838: T = c3660 * c3672;
-            let c3839: T = c3837 + c3838;
-            let c3840: T = c3659 * c3666;
-            let c3841: T = c3660 * c3673;
-            let c3842: T = c3840 + c3841;
-            let c3843: T = c3659 * c3669;
-            let c3844: T = c3660 * c3676;
-            let c3845: T = c3843 + c3844;
-            let c3846: T = c50 * c3661;
-            let c3847: T = c3756 + c3846;
-            let c3848: T = c52 * c3662;
-            let c3849: T = c3847 + c3848;
-            let c3850: T = c50 * c3812;
-            let c3851: T = c3757 + c3850;
-            let c3852: T = c52 * c3830;
-            let c3853: T = c3851 + c3852;
-            let c3854: T = c3661 * c3664;
-            let c3855: T = c3760 + c3854;
-            let c3856: T = c3662 * c3671;
-            let c3857: T = c3855 + c3856;
-            let c3858: T = c3664 * c3812;
-            let c3859: T = c3762 + c3858;
-            let c3860: T = c3671 * c3830;
-            let c3861: T = c3859 + c3860;
-            let c3862: T = c3664 * c3815;
-            let c3863: T = c3764 + c3862;
-            let c3864: T = c3671 * c3833;
-            let c3865: T = c3863 + c3864;
-            let c3866: T = c132 * c3661;
-            let c3867: T = c3766 + c3866;
-            let c3868: T = c134 * c3662;
-            let c3869: T = c3867 + c3868;
-            let c3870: T = c132 * c3812;
-            let c3871: T = c3767 + c3870;
-            let c3872: T = c134 * c3830;
-            let c3873: T = c3871 + c3872;
-            let c3874: T = c132 * c3815;
-            let c3875: T = c3769 + c3874;
-            let c3876: T = c134 * c3833;
-            let c3877: T = c3875 + c3876;
-            let c3878: T = c132 * c3818;
-            let c3879: T = c3770 + c3878;
-            let c3880: T = c134 * c3836;
-            let c3881: T = c3879 + c3880;
-            let c3882: T = c3661 * c3665;
-            let c3883: T = c3773 + c3882;
-            let c3884: T = c3662 * c3672;
-            let c3885: T = c3883 + c3884;
-            let c3886: T = c3665 * c3812;
-            let c3887: T = c3775 + c3886;
-            let c3888: T = c3672 * c3830;
-            let c3889: T = c3887 + c3888;
-            let c3890: T = c3665 * c3815;
-            let c3891: T = c3777 + c3890;
-            let c3892: T = c3672 * c3833;
-            let c3893: T = c3891 + c3892;
-            let c3894: T = c3665 * c3818;
-            let c3895: T = c3779 + c3894;
-            let c3896: T = c3672 * c3836;
-            let c3897: T = c3895 + c3896;
-            let c3898: T = c3665 * c3821;
-            let c3899: T = c3781 + c3898;
-            let c3900: T = c3672 * c3839;
-            let c3901: T = c3899 + c3900;
-            let c3902: T = c3661 * c3666;
-            let c3903: T = c3784 + c3902;
-            let c3904: T = c3662 * c3673;
-            let c3905: T = c3903 + c3904;
-            let c3906: T = c3666 * c3812;
-            let c3907: T = c3786 + c3906;
-            let c3908: T = c3673 * c3830;
-            let c3909: T = c3907 + c3908;
-            let c3910: T = c3666 * c3815;
-            let c3911: T = c3788 + c3910;
-            let c3912: T = c3673 * c3833;
-            let c3913: T = c3911 + c3912;
-            let c3914: T = c3666 * c3818;
-            let c3915: T = c3790 + c3914;
-            let c3916: T = c3673 * c3836;
-            let c3917: T = c3915 + c3916;
-            let c3918: T = c3666 * c3821;
-            let c3919: T = c3792 + c3918;
-            let c3920: T = c3673 * c3839;
-            let c3921: T = c3919 + c3920;
-            let c3922: T = c3666 * c3824;
-            let c3923: T = c3794 + c3922;
-            let c3924: T = c3673 * c3842;
-            let c3925: T = c3923 + c3924;
-            let c3926: T = c3661 * c3669;
-            let c3927: T = c3797 + c3926;
-            let c3928: T = c3662 * c3676;
-            let c3929: T = c3927 + c3928;
-            let c3930: T = c3669 * c3812;
-            let c3931: T = c3799 + c3930;
-            let c3932: T = c3676 * c3830;
-            let c3933: T = c3931 + c3932;
-            let c3934: T = c3669 * c3815;
-            let c3935: T = c3801 + c3934;
-            let c3936: T = c3676 * c3833;
-            let c3937: T = c3935 + c3936;
-            let c3938: T = c3669 * c3818;
-            let c3939: T = c3803 + c3938;
-            let c3940: T = c3676 * c3836;
-            let c3941: T = c3939 + c3940;
-            let c3942: T = c3669 * c3821;
-            let c3943: T = c3805 + c3942;
-            let c3944: T = c3676 * c3839;
-            let c3945: T = c3943 + c3944;
-            let c3946: T = c3669 * c3824;
-            let c3947: T = c3807 + c3946;
-            let c3948: T = c3676 * c3842;
-            let c3949: T = c3947 + c3948;
-            let c3950: T = c3669 * c3827;
-            let c3951: T = c3809 + c3950;
-            let c3952: T = c3676 * c3845;
-            let c3953: T = c3951 + c3952;
-            let c3954: T = self.jac[14usize][0usize];
-            let c3955: T = self.jac[14usize][1usize];
-            let c3956: T = self.jac[14usize][2usize];
-            let c3957: T = self.jac[14usize][3usize];
-            let c3958: T = self.jac[14usize][4usize];
-            let c3959: T = self.jac[14usize][5usize];
-            let c3960: T = self.obs[14usize][0usize];
-            let c3961: T = self.obs[14usize][1usize];
-            let c3962: T = reference.track[14usize][0usize];
-            let c3963: T = reference.track[14usize][1usize];
-            let c3964: T = self.pen0_h[14usize][0usize];
-            let c3965: T = self.pen0_h[14usize][1usize];
-            let c3966: T = self.pen0_h[14usize][2usize];
-            let c3967: T = self.pen0_g[14usize][0usize];
-            let c3968: T = self.pen0_g[14usize][1usize];
-            let c3969: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c3954;
+            let c3673: T = c3367 + self.jac[13][4];
+            let c3676: T = self.jac[13][5]
+                + (c3370 + T::constant(1.0999999999999999) * c3649);
+            let c3698: T = self.obs[13][0] - reference.track[13][0];
+            let c3702: T = T::constant(10.0) * c3664;
+            let c3715: T = T::constant(10.0) * c3665;
+            let c3726: T = T::constant(10.0) * c3666;
+            let c3739: T = T::constant(10.0) * c3669;
+            let c3754: T = self.obs[13][1] - reference.track[13][1];
+            let c3758: T = T::constant(10.0) * c3671;
+            let c3771: T = T::constant(10.0) * c3672;
+            let c3782: T = T::constant(10.0) * c3673;
+            let c3795: T = T::constant(10.0) * c3676;
+            let c3812: T = c50 * c3658 + c52 * c3659;
+            let c3815: T = c3658 * c3664 + c3659 * c3671;
+            let c3818: T = c132 * c3658 + c134 * c3659;
+            let c3821: T = c3658 * c3665 + c3659 * c3672;
+            let c3824: T = c3658 * c3666 + c3659 * c3673;
+            let c3830: T = c50 * c3659 + c52 * c3660;
+            let c3833: T = c3659 * c3664 + c3660 * c3671;
+            let c3836: T = c132 * c3659 + c134 * c3660;
+            let c3839: T = c3659 * c3665 + c3660 * c3672;
+            let c3842: T = c3659 * c3666 + c3660 * c3673;
+            let c3954: T = self.jac[14][0];
+            let c3955: T = self.jac[14][1];
+            let c3964: T = self.pen0_h[14][0];
+            let c3965: T = self.pen0_h[14][1];
+            let c3966: T = self.pen0_h[14][2];
+            let c3967: T = self.pen0_g[14][0];
+            let c3968: T = self.pen0_g[14][1];
+            let c3969: T = T::constant(0.1) * c3954;
             let c3970: T = c3664 + c3969;
             let c3971: T = c3665 + c3969;
-            let c3972: T = c3666 + c3956;
-            let c3973: T = <T as ::mpc_runtime::Scalar>::constant(1.2) * c3954;
-            let c3974: T = c3669 + c3973;
-            let c3975: T = c3957 + c3974;
-            let c3976: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c3955;
+            let c3972: T = c3666 + self.jac[14][2];
+            let c3975: T = self.jac[14][3] + (c3669 + T::constant(1.2) * c3954);
+            let c3976: T = T::constant(0.1) * c3955;
             let c3977: T = c3671 + c3976;
             let c3978: T = c3672 + c3976;
-            let c3979: T = c3673 + c3958;
-            let c3980: T = <T as ::mpc_runtime::Scalar>::constant(1.2) * c3955;
-            let c3981: T = c3676 + c3980;
-            let c3982: T = c3959 + c3981;
-            let c4004: T = c3960 - c3962;
-            let c4005: T = c74 * c4004;
-            let c4006: T = c3849 + c4005;
-            let c4007: T = c77 + c3853;
-            let c4008: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3970;
-            let c4009: T = c4004 * c4008;
-            let c4010: T = c3857 + c4009;
-            let c4011: T = c50 * c4008;
-            let c4012: T = c3861 + c4011;
-            let c4013: T = c3970 * c4008;
-            let c4014: T = c3865 + c4013;
-            let c4015: T = c174 * c4004;
-            let c4016: T = c3869 + c4015;
-            let c4017: T = c177 + c3873;
-            let c4018: T = c174 * c3970;
-            let c4019: T = c3877 + c4018;
-            let c4020: T = c180 + c3881;
-            let c4021: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3971;
-            let c4022: T = c4004 * c4021;
-            let c4023: T = c3885 + c4022;
-            let c4024: T = c50 * c4021;
-            let c4025: T = c3889 + c4024;
-            let c4026: T = c3970 * c4021;
-            let c4027: T = c3893 + c4026;
-            let c4028: T = c132 * c4021;
-            let c4029: T = c3897 + c4028;
-            let c4030: T = c3971 * c4021;
-            let c4031: T = c3901 + c4030;
-            let c4032: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3972;
-            let c4033: T = c4004 * c4032;
-            let c4034: T = c3905 + c4033;
-            let c4035: T = c50 * c4032;
-            let c4036: T = c3909 + c4035;
-            let c4037: T = c3970 * c4032;
-            let c4038: T = c3913 + c4037;
-            let c4039: T = c132 * c4032;
-            let c4040: T = c3917 + c4039;
-            let c4041: T = c3971 * c4032;
-            let c4042: T = c3921 + c4041;
-            let c4043: T = c3972 * c4032;
-            let c4044: T = c3925 + c4043;
-            let c4045: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3975;
-            let c4046: T = c4004 * c4045;
-            let c4047: T = c3929 + c4046;
-            let c4048: T = c50 * c4045;
-            let c4049: T = c3933 + c4048;
-            let c4050: T = c3970 * c4045;
-            let c4051: T = c3937 + c4050;
-            let c4052: T = c132 * c4045;
-            let c4053: T = c3941 + c4052;
-            let c4054: T = c3971 * c4045;
-            let c4055: T = c3945 + c4054;
-            let c4056: T = c3972 * c4045;
-            let c4057: T = c3949 + c4056;
-            let c4058: T = c3975 * c4045;
-            let c4059: T = c3953 + c4058;
-            let c4060: T = c3961 - c3963;
-            let c4061: T = c86 * c4060;
-            let c4062: T = c4006 + c4061;
-            let c4063: T = c89 + c4007;
-            let c4064: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3977;
-            let c4065: T = c4060 * c4064;
-            let c4066: T = c4010 + c4065;
-            let c4067: T = c52 * c4064;
-            let c4068: T = c4012 + c4067;
-            let c4069: T = c3977 * c4064;
-            let c4070: T = c4014 + c4069;
-            let c4071: T = c202 * c4060;
-            let c4072: T = c4016 + c4071;
-            let c4073: T = c205 + c4017;
-            let c4074: T = c202 * c3977;
-            let c4075: T = c4019 + c4074;
-            let c4076: T = c209 + c4020;
-            let c4077: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3978;
-            let c4078: T = c4060 * c4077;
-            let c4079: T = c4023 + c4078;
-            let c4080: T = c52 * c4077;
-            let c4081: T = c4025 + c4080;
-            let c4082: T = c3977 * c4077;
-            let c4083: T = c4027 + c4082;
-            let c4084: T = c134 * c4077;
-            let c4085: T = c4029 + c4084;
-            let c4086: T = c3978 * c4077;
-            let c4087: T = c4031 + c4086;
-            let c4088: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3979;
-            let c4089: T = c4060 * c4088;
-            let c4090: T = c4034 + c4089;
-            let c4091: T = c52 * c4088;
-            let c4092: T = c4036 + c4091;
-            let c4093: T = c3977 * c4088;
-            let c4094: T = c4038 + c4093;
-            let c4095: T = c134 * c4088;
-            let c4096: T = c4040 + c4095;
-            let c4097: T = c3978 * c4088;
-            let c4098: T = c4042 + c4097;
-            let c4099: T = c3979 * c4088;
-            let c4100: T = c4044 + c4099;
-            let c4101: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c3982;
-            let c4102: T = c4060 * c4101;
-            let c4103: T = c4047 + c4102;
-            let c4104: T = c52 * c4101;
-            let c4105: T = c4049 + c4104;
-            let c4106: T = c3977 * c4101;
-            let c4107: T = c4051 + c4106;
-            let c4108: T = c134 * c4101;
-            let c4109: T = c4053 + c4108;
-            let c4110: T = c3978 * c4101;
-            let c4111: T = c4055 + c4110;
-            let c4112: T = c3979 * c4101;
-            let c4113: T = c4057 + c4112;
-            let c4114: T = c3982 * c4101;
-            let c4115: T = c4059 + c4114;
-            let c4116: T = c50 * c3964;
-            let c4117: T = c52 * c3965;
-            let c4118: T = c4116 + c4117;
-            let c4119: T = c3964 * c3970;
-            let c4120: T = c3965 * c3977;
-            let c4121: T = c4119 + c4120;
-            let c4122: T = c132 * c3964;
-            let c4123: T = c134 * c3965;
-            let c4124: T = c4122 + c4123;
-            let c4125: T = c3964 * c3971;
-            let c4126: T = c3965 * c3978;
-            let c4127: T = c4125 + c4126;
-            let c4128: T = c3964 * c3972;
-            let c4129: T = c3965 * c3979;
-            let c4130: T = c4128 + c4129;
-            let c4131: T = c3964 * c3975;
-            let c4132: T = c3965 * c3982;
-            let c4133: T = c4131 + c4132;
-            let c4134: T = c50 * c3965;
-            let c4135: T = c52 * c3966;
-            let c4136: T = c4134 + c4135;
-            let c4137: T = c3965 * c3970;
-            let c4138: T = c3966 * c3977;
-            let c4139: T = c4137 + c4138;
-            let c4140: T = c132 * c3965;
-            let c4141: T = c134 * c3966;
-            let c4142: T = c4140 + c4141;
-            let c4143: T = c3965 * c3971;
-            let c4144: T = c3966 * c3978;
-            let c4145: T = c4143 + c4144;
-            let c4146: T = c3965 * c3972;
-            let c4147: T = c3966 * c3979;
-            let c4148: T = c4146 + c4147;
-            let c4149: T = c3965 * c3975;
-            let c4150: T = c3966 * c3982;
-            let c4151: T = c4149 + c4150;
-            let c4152: T = c50 * c3967;
-            let c4153: T = c4062 + c4152;
-            let c4154: T = c52 * c3968;
-            let c4155: T = c4153 + c4154;
-            let c4156: T = c50 * c4118;
-            let c4157: T = c4063 + c4156;
-            let c4158: T = c52 * c4136;
-            let c4159: T = c4157 + c4158;
-            let c4160: T = c3967 * c3970;
-            let c4161: T = c4066 + c4160;
-            let c4162: T = c3968 * c3977;
-            let c4163: T = c4161 + c4162;
-            let c4164: T = c3970 * c4118;
-            let c4165: T = c4068 + c4164;
-            let c4166: T = c3977 * c4136;
-            let c4167: T = c4165 + c4166;
-            let c4168: T = c3970 * c4121;
-            let c4169: T = c4070 + c4168;
-            let c4170: T = c3977 * c4139;
-            let c4171: T = c4169 + c4170;
-            let c4172: T = c132 * c3967;
-            let c4173: T = c4072 + c4172;
-            let c4174: T = c134 * c3968;
-            let c4175: T = c4173 + c4174;
-            let c4176: T = c132 * c4118;
-            let c4177: T = c4073 + c4176;
-            let c4178: T = c134 * c4136;
-            let c4179: T = c4177 + c4178;
-            let c4180: T = c132 * c4121;
-            let c4181: T = c4075 + c4180;
-            let c4182: T = c134 * c4139;
-            let c4183: T = c4181 + c4182;
-            let c4184: T = c132 * c4124;
-            let c4185: T = c4076 + c4184;
-            let c4186: T = c134 * c4142;
-            let c4187: T = c4185 + c4186;
-            let c4188: T = c3967 * c3971;
-            let c4189: T = c4079 + c4188;
-            let c4190: T = c3968 * c3978;
-            let c4191: T = c4189 + c4190;
-            let c4192: T = c3971 * c4118;
-            let c4193: T = c4081 + c4192;
-            let c4194: T = c3978 * c4136;
-            let c4195: T = c4193 + c4194;
-            let c4196: T = c3971 * c4121;
-            let c4197: T = c4083 + c4196;
-            let c4198: T = c3978 * c4139;
-            let c4199: T = c4197 + c4198;
-            let c4200: T = c3971 * c4124;
-            let c4201: T = c4085 + c4200;
-            let c4202: T = c3978 * c4142;
-            let c4203: T = c4201 + c4202;
-            let c4204: T = c3971 * c4127;
-            let c4205: T = c4087 + c4204;
-            let c4206: T = c3978 * c4145;
-            let c4207: T = c4205 + c4206;
-            let c4208: T = c3967 * c3972;
-            let c4209: T = c4090 + c4208;
-            let c4210: T = c3968 * c3979;
-            let c4211: T = c4209 + c4210;
-            let c4212: T = c3972 * c4118;
-            let c4213: T = c4092 + c4212;
-            let c4214: T = c3979 * c4136;
-            let c4215: T = c4213 + c4214;
-            let c4216: T = c3972 * c4121;
-            let c4217: T = c4094 + c4216;
-            let c4218: T = c3979 * c4139;
-            let c4219: T = c4217 + c4218;
-            let c4220: T = c3972 * c4124;
-            let c4221: T = c4096 + c4220;
-            let c4222: T = c3979 * c4142;
-            let c4223: T = c4221 + c4222;
-            let c4224: T = c3972 * c4127;
-            let c4225: T = c4098 + c4224;
-            let c4226: T = c3979 * c4145;
-            let c4227: T = c4225 + c4226;
-            let c4228: T = c3972 * c4130;
-            let c4229: T = c4100 + c4228;
-            let c4230: T = c3979 * c4148;
-            let c4231: T = c4229 + c4230;
-            let c4232: T = c3967 * c3975;
-            let c4233: T = c4103 + c4232;
-            let c4234: T = c3968 * c3982;
-            let c4235: T = c4233 + c4234;
-            let c4236: T = c3975 * c4118;
-            let c4237: T = c4105 + c4236;
-            let c4238: T = c3982 * c4136;
-            let c4239: T = c4237 + c4238;
-            let c4240: T = c3975 * c4121;
-            let c4241: T = c4107 + c4240;
-            let c4242: T = c3982 * c4139;
-            let c4243: T = c4241 + c4242;
-            let c4244: T = c3975 * c4124;
-            let c4245: T = c4109 + c4244;
-            let c4246: T = c3982 * c4142;
-            let c4247: T = c4245 + c4246;
-            let c4248: T = c3975 * c4127;
-            let c4249: T = c4111 + c4248;
-            let c4250: T = c3982 * c4145;
-            let c4251: T = c4249 + c4250;
-            let c4252: T = c3975 * c4130;
-            let c4253: T = c4113 + c4252;
-            let c4254: T = c3982 * c4148;
-            let c4255: T = c4253 + c4254;
-            let c4256: T = c3975 * c4133;
-            let c4257: T = c4115 + c4256;
-            let c4258: T = c3982 * c4151;
-            let c4259: T = c4257 + c4258;
-            qp.h[0usize][0usize] = c4159;
-            qp.h[1usize][0usize] = c4167;
-            qp.h[0usize][1usize] = c4167;
-            qp.h[1usize][1usize] = c4171;
-            qp.h[2usize][0usize] = c4179;
-            qp.h[0usize][2usize] = c4179;
-            qp.h[2usize][1usize] = c4183;
-            qp.h[1usize][2usize] = c4183;
-            qp.h[2usize][2usize] = c4187;
-            qp.h[3usize][0usize] = c4195;
-            qp.h[0usize][3usize] = c4195;
-            qp.h[3usize][1usize] = c4199;
-            qp.h[1usize][3usize] = c4199;
-            qp.h[3usize][2usize] = c4203;
-            qp.h[2usize][3usize] = c4203;
-            qp.h[3usize][3usize] = c4207;
-            qp.h[4usize][0usize] = c4215;
-            qp.h[0usize][4usize] = c4215;
-            qp.h[4usize][1usize] = c4219;
-            qp.h[1usize][4usize] = c4219;
-            qp.h[4usize][2usize] = c4223;
-            qp.h[2usize][4usize] = c4223;
-            qp.h[4usize][3usize] = c4227;
-            qp.h[3usize][4usize] = c4227;
-            qp.h[4usize][4usize] = c4231;
-            qp.h[5usize][0usize] = c4239;
-            qp.h[0usize][5usize] = c4239;
-            qp.h[5usize][1usize] = c4243;
-            qp.h[1usize][5usize] = c4243;
-            qp.h[5usize][2usize] = c4247;
-            qp.h[2usize][5usize] = c4247;
-            qp.h[5usize][3usize] = c4251;
-            qp.h[3usize][5usize] = c4251;
-            qp.h[5usize][4usize] = c4255;
-            qp.h[4usize][5usize] = c4255;
-            qp.h[5usize][5usize] = c4259;
-            qp.g[0usize] = c4155;
-            qp.g[1usize] = c4163;
-            qp.g[2usize] = c4175;
-            qp.g[3usize] = c4191;
-            qp.g[4usize] = c4211;
-            qp.g[5usize] = c4235;
+            let c3979: T = c3673 + self.jac[14][4];
+            let c3982: T = self.jac[14][5] + (c3676 + T::constant(1.2) * c3955);
+            let c4004: T = self.obs[14][0] - reference.track[14][0];
+            let c4008: T = T::constant(10.0) * c3970;
+            let c4021: T = T::constant(10.0) * c3971;
+            let c4032: T = T::constant(10.0) * c3972;
+            let c4045: T = T::constant(10.0) * c3975;
+            let c4060: T = self.obs[14][1] - reference.track[14][1];
+            let c4064: T = T::constant(10.0) * c3977;
+            let c4077: T = T::constant(10.0) * c3978;
+            let c4088: T = T::constant(10.0) * c3979;
+            let c4101: T = T::constant(10.0) * c3982;
+            let c4118: T = c50 * c3964 + c52 * c3965;
+            let c4121: T = c3964 * c3970 + c3965 * c3977;
+            let c4124: T = c132 * c3964 + c134 * c3965;
+            let c4127: T = c3964 * c3971 + c3965 * c3978;
+            let c4130: T = c3964 * c3972 + c3965 * c3979;
+            let c4136: T = c50 * c3965 + c52 * c3966;
+            let c4139: T = c3965 * c3970 + c3966 * c3977;
+            let c4142: T = c132 * c3965 + c134 * c3966;
+            let c4145: T = c3965 * c3971 + c3966 * c3978;
+            let c4148: T = c3965 * c3972 + c3966 * c3979;
+            let c4155: T = c13 + uprev[0] * T::constant(-0.1) + c0 * T::constant(0.4)
+                + c23 + c72 * c74 + c85 * c86 + c50 * c62 + c52 * c63 + c74 * c163
+                + c86 * c191 + c50 * c143 + c52 * c144 + c74 * c343 + c86 * c392
+                + c50 * c315 + c52 * c316 + c74 * c640 + c86 * c696 + c50 * c605
+                + c52 * c606 + c74 * c945 + c86 * c1001 + c50 * c909 + c52 * c910
+                + c74 * c1250 + c86 * c1306 + c50 * c1214 + c52 * c1215 + c74 * c1556
+                + c86 * c1612 + c50 * c1519 + c52 * c1520 + c74 * c1862 + c86 * c1918
+                + c50 * c1825 + c52 * c1826 + c74 * c2168 + c86 * c2224 + c50 * c2131
+                + c52 * c2132 + c74 * c2474 + c86 * c2530 + c50 * c2437 + c52 * c2438
+                + c74 * c2780 + c86 * c2836 + c50 * c2743 + c52 * c2744 + c74 * c3086
+                + c86 * c3142 + c50 * c3049 + c52 * c3050 + c74 * c3392 + c86 * c3448
+                + c50 * c3355 + c52 * c3356 + c74 * c3698 + c86 * c3754 + c50 * c3661
+                + c52 * c3662 + c74 * c4004 + c86 * c4060 + c50 * c3967 + c52 * c3968;
+            let c4159: T = c89
+                + (c77
+                    + (c89
+                        + (c77
+                            + (c89
+                                + (c77
+                                    + (c89
+                                        + (c77
+                                            + (c89
+                                                + (c77
+                                                    + (c89
+                                                        + (c77
+                                                            + (c89
+                                                                + (c77
+                                                                    + (c89
+                                                                        + (c77
+                                                                            + (c89
+                                                                                + (c77
+                                                                                    + (c89
+                                                                                        + (c77
+                                                                                            + (c89
+                                                                                                + (c77
+                                                                                                    + (c89
+                                                                                                        + (c77
+                                                                                                            + (c89
+                                                                                                                + (c77
+                                                                                                                    + (c89
+                                                                                                                        + (c77
+                                                                                                                            + (T::constant(0.4) + c77 + c89 + c50 * c100 + c52 * c106))
+                                                                                                                        + c50 * c224 + c52 * c236)) + c50 * c450 + c52 * c468))
+                                                                                                        + c50 * c754 + c52 * c772)) + c50 * c1059 + c52 * c1077))
+                                                                                        + c50 * c1364 + c52 * c1382)) + c50 * c1670 + c52 * c1688))
+                                                                        + c50 * c1976 + c52 * c1994)) + c50 * c2282 + c52 * c2300))
+                                                        + c50 * c2588 + c52 * c2606)) + c50 * c2894 + c52 * c2912))
+                                        + c50 * c3200 + c52 * c3218)) + c50 * c3506 + c52 * c3524))
+                        + c50 * c3812 + c52 * c3830)) + c50 * c4118 + c52 * c4136;
+            let c4163: T = c17 + uprev[1] * T::constant(-0.1) + c1 * T::constant(0.4)
+                + c27 + c72 * c79 + c85 * c91 + c51 * c62 + c53 * c63 + c163 * c167
+                + c191 * c195 + c143 * c146 + c144 * c148 + c343 * c347 + c392 * c396
+                + c315 * c318 + c316 * c321 + c640 * c644 + c696 * c700 + c605 * c608
+                + c606 * c614 + c945 * c949 + c1001 * c1005 + c909 * c912 + c910 * c919
+                + c1250 * c1254 + c1306 * c1310 + c1214 * c1217 + c1215 * c1224
+                + c1556 * c1560 + c1612 * c1616 + c1519 * c1522 + c1520 * c1529
+                + c1862 * c1866 + c1918 * c1922 + c1825 * c1828 + c1826 * c1835
+                + c2168 * c2172 + c2224 * c2228 + c2131 * c2134 + c2132 * c2141
+                + c2474 * c2478 + c2530 * c2534 + c2437 * c2440 + c2438 * c2447
+                + c2780 * c2784 + c2836 * c2840 + c2743 * c2746 + c2744 * c2753
+                + c3086 * c3090 + c3142 * c3146 + c3049 * c3052 + c3050 * c3059
+                + c3392 * c3396 + c3448 * c3452 + c3355 * c3358 + c3356 * c3365
+                + c3698 * c3702 + c3754 * c3758 + c3661 * c3664 + c3662 * c3671
+                + c4004 * c4008 + c4060 * c4064 + c3967 * c3970 + c3968 * c3977;
+            let c4167: T = c50 * c79 + c52 * c91 + c51 * c100 + c53 * c106 + c50 * c167
+                + c52 * c195 + c146 * c224 + c148 * c236 + c50 * c347 + c52 * c396
+                + c318 * c450 + c321 * c468 + c50 * c644 + c52 * c700 + c608 * c754
+                + c614 * c772 + c50 * c949 + c52 * c1005 + c912 * c1059 + c919 * c1077
+                + c50 * c1254 + c52 * c1310 + c1217 * c1364 + c1224 * c1382 + c50 * c1560
+                + c52 * c1616 + c1522 * c1670 + c1529 * c1688 + c50 * c1866 + c52 * c1922
+                + c1828 * c1976 + c1835 * c1994 + c50 * c2172 + c52 * c2228
+                + c2134 * c2282 + c2141 * c2300 + c50 * c2478 + c52 * c2534
+                + c2440 * c2588 + c2447 * c2606 + c50 * c2784 + c52 * c2840
+                + c2746 * c2894 + c2753 * c2912 + c50 * c3090 + c52 * c3146
+                + c3052 * c3200 + c3059 * c3218 + c50 * c3396 + c52 * c3452
+                + c3358 * c3506 + c3365 * c3524 + c50 * c3702 + c52 * c3758
+                + c3664 * c3812 + c3671 * c3830 + c50 * c4008 + c52 * c4064
+                + c3970 * c4118 + c3977 * c4136;
+            let c4171: T = T::constant(0.4) + c51 * c79 + c53 * c91
+                + c51 * (c51 * c59 + c53 * c60) + c53 * (c51 * c60 + c53 * c61)
+                + c146 * c167 + c148 * c195 + c146 * c227 + c148 * c239 + c318 * c347
+                + c321 * c396 + c318 * c453 + c321 * c471 + c608 * c644 + c614 * c700
+                + c608 * c757 + c614 * c775 + c912 * c949 + c919 * c1005 + c912 * c1062
+                + c919 * c1080 + c1217 * c1254 + c1224 * c1310 + c1217 * c1367
+                + c1224 * c1385 + c1522 * c1560 + c1529 * c1616 + c1522 * c1673
+                + c1529 * c1691 + c1828 * c1866 + c1835 * c1922 + c1828 * c1979
+                + c1835 * c1997 + c2134 * c2172 + c2141 * c2228 + c2134 * c2285
+                + c2141 * c2303 + c2440 * c2478 + c2447 * c2534 + c2440 * c2591
+                + c2447 * c2609 + c2746 * c2784 + c2753 * c2840 + c2746 * c2897
+                + c2753 * c2915 + c3052 * c3090 + c3059 * c3146 + c3052 * c3203
+                + c3059 * c3221 + c3358 * c3396 + c3365 * c3452 + c3358 * c3509
+                + c3365 * c3527 + c3664 * c3702 + c3671 * c3758 + c3664 * c3815
+                + c3671 * c3833 + c3970 * c4008 + c3977 * c4064 + c3970 * c4121
+                + c3977 * c4139;
+            let c4175: T = c13 + c0 * T::constant(-0.1) + c2 * T::constant(0.4)
+                + c4 * T::constant(-0.1) + c163 * c174 + c191 * c202 + c132 * c143
+                + c134 * c144 + c174 * c343 + c202 * c392 + c132 * c315 + c134 * c316
+                + c174 * c640 + c202 * c696 + c132 * c605 + c134 * c606 + c174 * c945
+                + c202 * c1001 + c132 * c909 + c134 * c910 + c174 * c1250 + c202 * c1306
+                + c132 * c1214 + c134 * c1215 + c174 * c1556 + c202 * c1612
+                + c132 * c1519 + c134 * c1520 + c174 * c1862 + c202 * c1918
+                + c132 * c1825 + c134 * c1826 + c174 * c2168 + c202 * c2224
+                + c132 * c2131 + c134 * c2132 + c174 * c2474 + c202 * c2530
+                + c132 * c2437 + c134 * c2438 + c174 * c2780 + c202 * c2836
+                + c132 * c2743 + c134 * c2744 + c174 * c3086 + c202 * c3142
+                + c132 * c3049 + c134 * c3050 + c174 * c3392 + c202 * c3448
+                + c132 * c3355 + c134 * c3356 + c174 * c3698 + c202 * c3754
+                + c132 * c3661 + c134 * c3662 + c174 * c4004 + c202 * c4060
+                + c132 * c3967 + c134 * c3968;
+            let c4179: T = c205
+                + (c177
+                    + (c205
+                        + (c177
+                            + (c205
+                                + (c177
+                                    + (c205
+                                        + (c177
+                                            + (c205
+                                                + (c177
+                                                    + (c205
+                                                        + (c177
+                                                            + (c205
+                                                                + (c177
+                                                                    + (c205
+                                                                        + (c177
+                                                                            + (c205
+                                                                                + (c177
+                                                                                    + (c205
+                                                                                        + (c177
+                                                                                            + (c205
+                                                                                                + (c177
+                                                                                                    + (c205
+                                                                                                        + (c177
+                                                                                                            + (c205
+                                                                                                                + (c177
+                                                                                                                    + (T::constant(-0.1) + c177 + c205 + c132 * c224
+                                                                                                                        + c134 * c236)) + c132 * c450 + c134 * c468)) + c132 * c754
+                                                                                                        + c134 * c772)) + c132 * c1059 + c134 * c1077))
+                                                                                        + c132 * c1364 + c134 * c1382)) + c132 * c1670
+                                                                                + c134 * c1688)) + c132 * c1976 + c134 * c1994))
+                                                                + c132 * c2282 + c134 * c2300)) + c132 * c2588
+                                                        + c134 * c2606)) + c132 * c2894 + c134 * c2912))
+                                        + c132 * c3200 + c134 * c3218)) + c132 * c3506
+                                + c134 * c3524)) + c132 * c3812 + c134 * c3830))
+                + c132 * c4118 + c134 * c4136;
+            let c4183: T = c146 * c174 + c148 * c202 + c132 * c227 + c134 * c239
+                + c174 * c318 + c202 * c321 + c132 * c453 + c134 * c471 + c174 * c608
+                + c202 * c614 + c132 * c757 + c134 * c775 + c174 * c912 + c202 * c919
+                + c132 * c1062 + c134 * c1080 + c174 * c1217 + c202 * c1224
+                + c132 * c1367 + c134 * c1385 + c174 * c1522 + c202 * c1529
+                + c132 * c1673 + c134 * c1691 + c174 * c1828 + c202 * c1835
+                + c132 * c1979 + c134 * c1997 + c174 * c2134 + c202 * c2141
+                + c132 * c2285 + c134 * c2303 + c174 * c2440 + c202 * c2447
+                + c132 * c2591 + c134 * c2609 + c174 * c2746 + c202 * c2753
+                + c132 * c2897 + c134 * c2915 + c174 * c3052 + c202 * c3059
+                + c132 * c3203 + c134 * c3221 + c174 * c3358 + c202 * c3365
+                + c132 * c3509 + c134 * c3527 + c174 * c3664 + c202 * c3671
+                + c132 * c3815 + c134 * c3833 + c174 * c3970 + c202 * c3977
+                + c132 * c4121 + c134 * c4139;
+            let c4187: T = c209
+                + (c180
+                    + (c209
+                        + (c180
+                            + (c209
+                                + (c180
+                                    + (c209
+                                        + (c180
+                                            + (c209
+                                                + (c180
+                                                    + (c209
+                                                        + (c180
+                                                            + (c209
+                                                                + (c180
+                                                                    + (c209
+                                                                        + (c180
+                                                                            + (c209
+                                                                                + (c180
+                                                                                    + (c209
+                                                                                        + (c180
+                                                                                            + (c209
+                                                                                                + (c180
+                                                                                                    + (c209
+                                                                                                        + (c180
+                                                                                                            + (c209
+                                                                                                                + (c180
+                                                                                                                    + (T::constant(0.4) + c180 + c209 + c132 * c230
+                                                                                                                        + c134 * c242)) + c132 * c456 + c134 * c474)) + c132 * c760
+                                                                                                        + c134 * c778)) + c132 * c1065 + c134 * c1083))
+                                                                                        + c132 * c1370 + c134 * c1388)) + c132 * c1676
+                                                                                + c134 * c1694)) + c132 * c1982 + c134 * c2000))
+                                                                + c132 * c2288 + c134 * c2306)) + c132 * c2594
+                                                        + c134 * c2612)) + c132 * c2900 + c134 * c2918))
+                                        + c132 * c3206 + c134 * c3224)) + c132 * c3512
+                                + c134 * c3530)) + c132 * c3818 + c134 * c3836))
+                + c132 * c4124 + c134 * c4142;
+            let c4191: T = c17 + c1 * T::constant(-0.1) + c3 * T::constant(0.4)
+                + c5 * T::constant(-0.1) + c163 * c182 + c191 * c211 + c133 * c143
+                + c135 * c144 + c343 * c360 + c392 * c409 + c315 * c319 + c316 * c322
+                + c640 * c657 + c696 * c713 + c605 * c609 + c606 * c615 + c945 * c962
+                + c1001 * c1018 + c909 * c913 + c910 * c920 + c1250 * c1267
+                + c1306 * c1323 + c1214 * c1218 + c1215 * c1225 + c1556 * c1573
+                + c1612 * c1629 + c1519 * c1523 + c1520 * c1530 + c1862 * c1879
+                + c1918 * c1935 + c1825 * c1829 + c1826 * c1836 + c2168 * c2185
+                + c2224 * c2241 + c2131 * c2135 + c2132 * c2142 + c2474 * c2491
+                + c2530 * c2547 + c2437 * c2441 + c2438 * c2448 + c2780 * c2797
+                + c2836 * c2853 + c2743 * c2747 + c2744 * c2754 + c3086 * c3103
+                + c3142 * c3159 + c3049 * c3053 + c3050 * c3060 + c3392 * c3409
+                + c3448 * c3465 + c3355 * c3359 + c3356 * c3366 + c3698 * c3715
+                + c3754 * c3771 + c3661 * c3665 + c3662 * c3672 + c4004 * c4021
+                + c4060 * c4077 + c3967 * c3971 + c3968 * c3978;
+            let c4195: T = c50 * c182 + c52 * c211 + c133 * c224 + c135 * c236
+                + c50 * c360 + c52 * c409 + c319 * c450 + c322 * c468 + c50 * c657
+                + c52 * c713 + c609 * c754 + c615 * c772 + c50 * c962 + c52 * c1018
+                + c913 * c1059 + c920 * c1077 + c50 * c1267 + c52 * c1323 + c1218 * c1364
+                + c1225 * c1382 + c50 * c1573 + c52 * c1629 + c1523 * c1670
+                + c1530 * c1688 + c50 * c1879 + c52 * c1935 + c1829 * c1976
+                + c1836 * c1994 + c50 * c2185 + c52 * c2241 + c2135 * c2282
+                + c2142 * c2300 + c50 * c2491 + c52 * c2547 + c2441 * c2588
+                + c2448 * c2606 + c50 * c2797 + c52 * c2853 + c2747 * c2894
+                + c2754 * c2912 + c50 * c3103 + c52 * c3159 + c3053 * c3200
+                + c3060 * c3218 + c50 * c3409 + c52 * c3465 + c3359 * c3506
+                + c3366 * c3524 + c50 * c3715 + c52 * c3771 + c3665 * c3812
+                + c3672 * c3830 + c50 * c4021 + c52 * c4077 + c3971 * c4118
+                + c3978 * c4136;
+            let c4199: T = T::constant(-0.1) + c146 * c182 + c148 * c211 + c133 * c227
+                + c135 * c239 + c318 * c360 + c321 * c409 + c319 * c453 + c322 * c471
+                + c608 * c657 + c614 * c713 + c609 * c757 + c615 * c775 + c912 * c962
+                + c919 * c1018 + c913 * c1062 + c920 * c1080 + c1217 * c1267
+                + c1224 * c1323 + c1218 * c1367 + c1225 * c1385 + c1522 * c1573
+                + c1529 * c1629 + c1523 * c1673 + c1530 * c1691 + c1828 * c1879
+                + c1835 * c1935 + c1829 * c1979 + c1836 * c1997 + c2134 * c2185
+                + c2141 * c2241 + c2135 * c2285 + c2142 * c2303 + c2440 * c2491
+                + c2447 * c2547 + c2441 * c2591 + c2448 * c2609 + c2746 * c2797
+                + c2753 * c2853 + c2747 * c2897 + c2754 * c2915 + c3052 * c3103
+                + c3059 * c3159 + c3053 * c3203 + c3060 * c3221 + c3358 * c3409
+                + c3365 * c3465 + c3359 * c3509 + c3366 * c3527 + c3664 * c3715
+                + c3671 * c3771 + c3665 * c3815 + c3672 * c3833 + c3970 * c4021
+                + c3977 * c4077 + c3971 * c4121 + c3978 * c4139;
+            let c4203: T = c132 * c182 + c134 * c211 + c133 * c230 + c135 * c242
+                + c132 * c360 + c134 * c409 + c319 * c456 + c322 * c474 + c132 * c657
+                + c134 * c713 + c609 * c760 + c615 * c778 + c132 * c962 + c134 * c1018
+                + c913 * c1065 + c920 * c1083 + c132 * c1267 + c134 * c1323
+                + c1218 * c1370 + c1225 * c1388 + c132 * c1573 + c134 * c1629
+                + c1523 * c1676 + c1530 * c1694 + c132 * c1879 + c134 * c1935
+                + c1829 * c1982 + c1836 * c2000 + c132 * c2185 + c134 * c2241
+                + c2135 * c2288 + c2142 * c2306 + c132 * c2491 + c134 * c2547
+                + c2441 * c2594 + c2448 * c2612 + c132 * c2797 + c134 * c2853
+                + c2747 * c2900 + c2754 * c2918 + c132 * c3103 + c134 * c3159
+                + c3053 * c3206 + c3060 * c3224 + c132 * c3409 + c134 * c3465
+                + c3359 * c3512 + c3366 * c3530 + c132 * c3715 + c134 * c3771
+                + c3665 * c3818 + c3672 * c3836 + c132 * c4021 + c134 * c4077
+                + c3971 * c4124 + c3978 * c4142;
+            let c4207: T = T::constant(0.4) + c133 * c182 + c135 * c211
+                + c133 * (c133 * c140 + c135 * c141) + c135 * (c133 * c141 + c135 * c142)
+                + c319 * c360 + c322 * c409 + c319 * c459 + c322 * c477 + c609 * c657
+                + c615 * c713 + c609 * c763 + c615 * c781 + c913 * c962 + c920 * c1018
+                + c913 * c1068 + c920 * c1086 + c1218 * c1267 + c1225 * c1323
+                + c1218 * c1373 + c1225 * c1391 + c1523 * c1573 + c1530 * c1629
+                + c1523 * c1679 + c1530 * c1697 + c1829 * c1879 + c1836 * c1935
+                + c1829 * c1985 + c1836 * c2003 + c2135 * c2185 + c2142 * c2241
+                + c2135 * c2291 + c2142 * c2309 + c2441 * c2491 + c2448 * c2547
+                + c2441 * c2597 + c2448 * c2615 + c2747 * c2797 + c2754 * c2853
+                + c2747 * c2903 + c2754 * c2921 + c3053 * c3103 + c3060 * c3159
+                + c3053 * c3209 + c3060 * c3227 + c3359 * c3409 + c3366 * c3465
+                + c3359 * c3515 + c3366 * c3533 + c3665 * c3715 + c3672 * c3771
+                + c3665 * c3821 + c3672 * c3839 + c3971 * c4021 + c3978 * c4077
+                + c3971 * c4127 + c3978 * c4145;
+            let c4211: T = c13 + c23 + c4 * T::constant(0.30000000000000004)
+                + c343 * c371 + c392 * c420 + c304 * c315 + c306 * c316 + c640 * c668
+                + c696 * c724 + c605 * c610 + c606 * c616 + c945 * c973 + c1001 * c1029
+                + c909 * c914 + c910 * c921 + c1250 * c1278 + c1306 * c1334
+                + c1214 * c1219 + c1215 * c1226 + c1556 * c1584 + c1612 * c1640
+                + c1519 * c1524 + c1520 * c1531 + c1862 * c1890 + c1918 * c1946
+                + c1825 * c1830 + c1826 * c1837 + c2168 * c2196 + c2224 * c2252
+                + c2131 * c2136 + c2132 * c2143 + c2474 * c2502 + c2530 * c2558
+                + c2437 * c2442 + c2438 * c2449 + c2780 * c2808 + c2836 * c2864
+                + c2743 * c2748 + c2744 * c2755 + c3086 * c3114 + c3142 * c3170
+                + c3049 * c3054 + c3050 * c3061 + c3392 * c3420 + c3448 * c3476
+                + c3355 * c3360 + c3356 * c3367 + c3698 * c3726 + c3754 * c3782
+                + c3661 * c3666 + c3662 * c3673 + c4004 * c4032 + c4060 * c4088
+                + c3967 * c3972 + c3968 * c3979;
+            let c4215: T = c50 * c371 + c52 * c420 + c304 * c450 + c306 * c468
+                + c50 * c668 + c52 * c724 + c610 * c754 + c616 * c772 + c50 * c973
+                + c52 * c1029 + c914 * c1059 + c921 * c1077 + c50 * c1278 + c52 * c1334
+                + c1219 * c1364 + c1226 * c1382 + c50 * c1584 + c52 * c1640
+                + c1524 * c1670 + c1531 * c1688 + c50 * c1890 + c52 * c1946
+                + c1830 * c1976 + c1837 * c1994 + c50 * c2196 + c52 * c2252
+                + c2136 * c2282 + c2143 * c2300 + c50 * c2502 + c52 * c2558
+                + c2442 * c2588 + c2449 * c2606 + c50 * c2808 + c52 * c2864
+                + c2748 * c2894 + c2755 * c2912 + c50 * c3114 + c52 * c3170
+                + c3054 * c3200 + c3061 * c3218 + c50 * c3420 + c52 * c3476
+                + c3360 * c3506 + c3367 * c3524 + c50 * c3726 + c52 * c3782
+                + c3666 * c3812 + c3673 * c3830 + c50 * c4032 + c52 * c4088
+                + c3972 * c4118 + c3979 * c4136;
+            let c4219: T = c318 * c371 + c321 * c420 + c304 * c453 + c306 * c471
+                + c608 * c668 + c614 * c724 + c610 * c757 + c616 * c775 + c912 * c973
+                + c919 * c1029 + c914 * c1062 + c921 * c1080 + c1217 * c1278
+                + c1224 * c1334 + c1219 * c1367 + c1226 * c1385 + c1522 * c1584
+                + c1529 * c1640 + c1524 * c1673 + c1531 * c1691 + c1828 * c1890
+                + c1835 * c1946 + c1830 * c1979 + c1837 * c1997 + c2134 * c2196
+                + c2141 * c2252 + c2136 * c2285 + c2143 * c2303 + c2440 * c2502
+                + c2447 * c2558 + c2442 * c2591 + c2449 * c2609 + c2746 * c2808
+                + c2753 * c2864 + c2748 * c2897 + c2755 * c2915 + c3052 * c3114
+                + c3059 * c3170 + c3054 * c3203 + c3061 * c3221 + c3358 * c3420
+                + c3365 * c3476 + c3360 * c3509 + c3367 * c3527 + c3664 * c3726
+                + c3671 * c3782 + c3666 * c3815 + c3673 * c3833 + c3970 * c4032
+                + c3977 * c4088 + c3972 * c4121 + c3979 * c4139;
+            let c4223: T = T::constant(-0.1) + c132 * c371 + c134 * c420 + c304 * c456
+                + c306 * c474 + c132 * c668 + c134 * c724 + c610 * c760 + c616 * c778
+                + c132 * c973 + c134 * c1029 + c914 * c1065 + c921 * c1083 + c132 * c1278
+                + c134 * c1334 + c1219 * c1370 + c1226 * c1388 + c132 * c1584
+                + c134 * c1640 + c1524 * c1676 + c1531 * c1694 + c132 * c1890
+                + c134 * c1946 + c1830 * c1982 + c1837 * c2000 + c132 * c2196
+                + c134 * c2252 + c2136 * c2288 + c2143 * c2306 + c132 * c2502
+                + c134 * c2558 + c2442 * c2594 + c2449 * c2612 + c132 * c2808
+                + c134 * c2864 + c2748 * c2900 + c2755 * c2918 + c132 * c3114
+                + c134 * c3170 + c3054 * c3206 + c3061 * c3224 + c132 * c3420
+                + c134 * c3476 + c3360 * c3512 + c3367 * c3530 + c132 * c3726
+                + c134 * c3782 + c3666 * c3818 + c3673 * c3836 + c132 * c4032
+                + c134 * c4088 + c3972 * c4124 + c3979 * c4142;
+            let c4227: T = c319 * c371 + c322 * c420 + c304 * c459 + c306 * c477
+                + c609 * c668 + c615 * c724 + c610 * c763 + c616 * c781 + c913 * c973
+                + c920 * c1029 + c914 * c1068 + c921 * c1086 + c1218 * c1278
+                + c1225 * c1334 + c1219 * c1373 + c1226 * c1391 + c1523 * c1584
+                + c1530 * c1640 + c1524 * c1679 + c1531 * c1697 + c1829 * c1890
+                + c1836 * c1946 + c1830 * c1985 + c1837 * c2003 + c2135 * c2196
+                + c2142 * c2252 + c2136 * c2291 + c2143 * c2309 + c2441 * c2502
+                + c2448 * c2558 + c2442 * c2597 + c2449 * c2615 + c2747 * c2808
+                + c2754 * c2864 + c2748 * c2903 + c2755 * c2921 + c3053 * c3114
+                + c3060 * c3170 + c3054 * c3209 + c3061 * c3227 + c3359 * c3420
+                + c3366 * c3476 + c3360 * c3515 + c3367 * c3533 + c3665 * c3726
+                + c3672 * c3782 + c3666 * c3821 + c3673 * c3839 + c3971 * c4032
+                + c3978 * c4088 + c3972 * c4127 + c3979 * c4145;
+            let c4231: T = T::constant(0.30000000000000004) + c304 * c371 + c306 * c420
+                + c304 * c462 + c306 * c480 + c610 * c668 + c616 * c724 + c610 * c766
+                + c616 * c784 + c914 * c973 + c921 * c1029 + c914 * c1071 + c921 * c1089
+                + c1219 * c1278 + c1226 * c1334 + c1219 * c1376 + c1226 * c1394
+                + c1524 * c1584 + c1531 * c1640 + c1524 * c1682 + c1531 * c1700
+                + c1830 * c1890 + c1837 * c1946 + c1830 * c1988 + c1837 * c2006
+                + c2136 * c2196 + c2143 * c2252 + c2136 * c2294 + c2143 * c2312
+                + c2442 * c2502 + c2449 * c2558 + c2442 * c2600 + c2449 * c2618
+                + c2748 * c2808 + c2755 * c2864 + c2748 * c2906 + c2755 * c2924
+                + c3054 * c3114 + c3061 * c3170 + c3054 * c3212 + c3061 * c3230
+                + c3360 * c3420 + c3367 * c3476 + c3360 * c3518 + c3367 * c3536
+                + c3666 * c3726 + c3673 * c3782 + c3666 * c3824 + c3673 * c3842
+                + c3972 * c4032 + c3979 * c4088 + c3972 * c4130 + c3979 * c4148;
+            let c4235: T = c17 + c27 + c5 * T::constant(0.30000000000000004)
+                + c343 * c381 + c392 * c433 + c305 * c315 + c307 * c316 + c640 * c681
+                + c696 * c737 + c605 * c612 + c606 * c618 + c945 * c986 + c1001 * c1042
+                + c909 * c917 + c910 * c924 + c1250 * c1291 + c1306 * c1347
+                + c1214 * c1222 + c1215 * c1229 + c1556 * c1597 + c1612 * c1653
+                + c1519 * c1527 + c1520 * c1534 + c1862 * c1903 + c1918 * c1959
+                + c1825 * c1833 + c1826 * c1840 + c2168 * c2209 + c2224 * c2265
+                + c2131 * c2139 + c2132 * c2146 + c2474 * c2515 + c2530 * c2571
+                + c2437 * c2445 + c2438 * c2452 + c2780 * c2821 + c2836 * c2877
+                + c2743 * c2751 + c2744 * c2758 + c3086 * c3127 + c3142 * c3183
+                + c3049 * c3057 + c3050 * c3064 + c3392 * c3433 + c3448 * c3489
+                + c3355 * c3363 + c3356 * c3370 + c3698 * c3739 + c3754 * c3795
+                + c3661 * c3669 + c3662 * c3676 + c4004 * c4045 + c4060 * c4101
+                + c3967 * c3975 + c3968 * c3982;
+            let c4239: T = c50 * c381 + c52 * c433 + c305 * c450 + c307 * c468
+                + c50 * c681 + c52 * c737 + c612 * c754 + c618 * c772 + c50 * c986
+                + c52 * c1042 + c917 * c1059 + c924 * c1077 + c50 * c1291 + c52 * c1347
+                + c1222 * c1364 + c1229 * c1382 + c50 * c1597 + c52 * c1653
+                + c1527 * c1670 + c1534 * c1688 + c50 * c1903 + c52 * c1959
+                + c1833 * c1976 + c1840 * c1994 + c50 * c2209 + c52 * c2265
+                + c2139 * c2282 + c2146 * c2300 + c50 * c2515 + c52 * c2571
+                + c2445 * c2588 + c2452 * c2606 + c50 * c2821 + c52 * c2877
+                + c2751 * c2894 + c2758 * c2912 + c50 * c3127 + c52 * c3183
+                + c3057 * c3200 + c3064 * c3218 + c50 * c3433 + c52 * c3489
+                + c3363 * c3506 + c3370 * c3524 + c50 * c3739 + c52 * c3795
+                + c3669 * c3812 + c3676 * c3830 + c50 * c4045 + c52 * c4101
+                + c3975 * c4118 + c3982 * c4136;
+            let c4243: T = c318 * c381 + c321 * c433 + c305 * c453 + c307 * c471
+                + c608 * c681 + c614 * c737 + c612 * c757 + c618 * c775 + c912 * c986
+                + c919 * c1042 + c917 * c1062 + c924 * c1080 + c1217 * c1291
+                + c1224 * c1347 + c1222 * c1367 + c1229 * c1385 + c1522 * c1597
+                + c1529 * c1653 + c1527 * c1673 + c1534 * c1691 + c1828 * c1903
+                + c1835 * c1959 + c1833 * c1979 + c1840 * c1997 + c2134 * c2209
+                + c2141 * c2265 + c2139 * c2285 + c2146 * c2303 + c2440 * c2515
+                + c2447 * c2571 + c2445 * c2591 + c2452 * c2609 + c2746 * c2821
+                + c2753 * c2877 + c2751 * c2897 + c2758 * c2915 + c3052 * c3127
+                + c3059 * c3183 + c3057 * c3203 + c3064 * c3221 + c3358 * c3433
+                + c3365 * c3489 + c3363 * c3509 + c3370 * c3527 + c3664 * c3739
+                + c3671 * c3795 + c3669 * c3815 + c3676 * c3833 + c3970 * c4045
+                + c3977 * c4101 + c3975 * c4121 + c3982 * c4139;
+            let c4247: T = c132 * c381 + c134 * c433 + c305 * c456 + c307 * c474
+                + c132 * c681 + c134 * c737 + c612 * c760 + c618 * c778 + c132 * c986
+                + c134 * c1042 + c917 * c1065 + c924 * c1083 + c132 * c1291
+                + c134 * c1347 + c1222 * c1370 + c1229 * c1388 + c132 * c1597
+                + c134 * c1653 + c1527 * c1676 + c1534 * c1694 + c132 * c1903
+                + c134 * c1959 + c1833 * c1982 + c1840 * c2000 + c132 * c2209
+                + c134 * c2265 + c2139 * c2288 + c2146 * c2306 + c132 * c2515
+                + c134 * c2571 + c2445 * c2594 + c2452 * c2612 + c132 * c2821
+                + c134 * c2877 + c2751 * c2900 + c2758 * c2918 + c132 * c3127
+                + c134 * c3183 + c3057 * c3206 + c3064 * c3224 + c132 * c3433
+                + c134 * c3489 + c3363 * c3512 + c3370 * c3530 + c132 * c3739
+                + c134 * c3795 + c3669 * c3818 + c3676 * c3836 + c132 * c4045
+                + c134 * c4101 + c3975 * c4124 + c3982 * c4142;
+            let c4251: T = T::constant(-0.1) + c319 * c381 + c322 * c433 + c305 * c459
+                + c307 * c477 + c609 * c681 + c615 * c737 + c612 * c763 + c618 * c781
+                + c913 * c986 + c920 * c1042 + c917 * c1068 + c924 * c1086
+                + c1218 * c1291 + c1225 * c1347 + c1222 * c1373 + c1229 * c1391
+                + c1523 * c1597 + c1530 * c1653 + c1527 * c1679 + c1534 * c1697
+                + c1829 * c1903 + c1836 * c1959 + c1833 * c1985 + c1840 * c2003
+                + c2135 * c2209 + c2142 * c2265 + c2139 * c2291 + c2146 * c2309
+                + c2441 * c2515 + c2448 * c2571 + c2445 * c2597 + c2452 * c2615
+                + c2747 * c2821 + c2754 * c2877 + c2751 * c2903 + c2758 * c2921
+                + c3053 * c3127 + c3060 * c3183 + c3057 * c3209 + c3064 * c3227
+                + c3359 * c3433 + c3366 * c3489 + c3363 * c3515 + c3370 * c3533
+                + c3665 * c3739 + c3672 * c3795 + c3669 * c3821 + c3676 * c3839
+                + c3971 * c4045 + c3978 * c4101 + c3975 * c4127 + c3982 * c4145;
+            let c4255: T = c304 * c381 + c306 * c433 + c305 * c462 + c307 * c480
+                + c610 * c681 + c616 * c737 + c612 * c766 + c618 * c784 + c914 * c986
+                + c921 * c1042 + c917 * c1071 + c924 * c1089 + c1219 * c1291
+                + c1226 * c1347 + c1222 * c1376 + c1229 * c1394 + c1524 * c1597
+                + c1531 * c1653 + c1527 * c1682 + c1534 * c1700 + c1830 * c1903
+                + c1837 * c1959 + c1833 * c1988 + c1840 * c2006 + c2136 * c2209
+                + c2143 * c2265 + c2139 * c2294 + c2146 * c2312 + c2442 * c2515
+                + c2449 * c2571 + c2445 * c2600 + c2452 * c2618 + c2748 * c2821
+                + c2755 * c2877 + c2751 * c2906 + c2758 * c2924 + c3054 * c3127
+                + c3061 * c3183 + c3057 * c3212 + c3064 * c3230 + c3360 * c3433
+                + c3367 * c3489 + c3363 * c3518 + c3370 * c3536 + c3666 * c3739
+                + c3673 * c3795 + c3669 * c3824 + c3676 * c3842 + c3972 * c4045
+                + c3979 * c4101 + c3975 * c4130 + c3982 * c4148;
+            let c4259: T = T::constant(0.30000000000000004) + c305 * c381 + c307 * c433
+                + c305 * (c305 * c312 + c307 * c313) + c307 * (c305 * c313 + c307 * c314)
+                + c612 * c681 + c618 * c737 + c612 * (c602 * c612 + c603 * c618)
+                + c618 * (c603 * c612 + c604 * c618) + c917 * c986 + c924 * c1042
+                + c917 * (c906 * c917 + c907 * c924) + c924 * (c907 * c917 + c908 * c924)
+                + c1222 * c1291 + c1229 * c1347 + c1222 * (c1211 * c1222 + c1212 * c1229)
+                + c1229 * (c1212 * c1222 + c1213 * c1229) + c1527 * c1597 + c1534 * c1653
+                + c1527 * (c1516 * c1527 + c1517 * c1534)
+                + c1534 * (c1517 * c1527 + c1518 * c1534) + c1833 * c1903 + c1840 * c1959
+                + c1833 * (c1822 * c1833 + c1823 * c1840)
+                + c1840 * (c1823 * c1833 + c1824 * c1840) + c2139 * c2209 + c2146 * c2265
+                + c2139 * (c2128 * c2139 + c2129 * c2146)
+                + c2146 * (c2129 * c2139 + c2130 * c2146) + c2445 * c2515 + c2452 * c2571
+                + c2445 * (c2434 * c2445 + c2435 * c2452)
+                + c2452 * (c2435 * c2445 + c2436 * c2452) + c2751 * c2821 + c2758 * c2877
+                + c2751 * (c2740 * c2751 + c2741 * c2758)
+                + c2758 * (c2741 * c2751 + c2742 * c2758) + c3057 * c3127 + c3064 * c3183
+                + c3057 * (c3046 * c3057 + c3047 * c3064)
+                + c3064 * (c3047 * c3057 + c3048 * c3064) + c3363 * c3433 + c3370 * c3489
+                + c3363 * (c3352 * c3363 + c3353 * c3370)
+                + c3370 * (c3353 * c3363 + c3354 * c3370) + c3669 * c3739 + c3676 * c3795
+                + c3669 * (c3658 * c3669 + c3659 * c3676)
+                + c3676 * (c3659 * c3669 + c3660 * c3676) + c3975 * c4045 + c3982 * c4101
+                + c3975 * (c3964 * c3975 + c3965 * c3982)
+                + c3982 * (c3965 * c3975 + c3966 * c3982);
+            qp.h[0][0] = c4159;
+            qp.h[1][0] = c4167;
+            qp.h[0][1] = c4167;
+            qp.h[1][1] = c4171;
+            qp.h[2][0] = c4179;
+            qp.h[0][2] = c4179;
+            qp.h[2][1] = c4183;
+            qp.h[1][2] = c4183;
+            qp.h[2][2] = c4187;
+            qp.h[3][0] = c4195;
+            qp.h[0][3] = c4195;
+            qp.h[3][1] = c4199;
+            qp.h[1][3] = c4199;
+            qp.h[3][2] = c4203;
+            qp.h[2][3] = c4203;
+            qp.h[3][3] = c4207;
+            qp.h[4][0] = c4215;
+            qp.h[0][4] = c4215;
+            qp.h[4][1] = c4219;
+            qp.h[1][4] = c4219;
+            qp.h[4][2] = c4223;
+            qp.h[2][4] = c4223;
+            qp.h[4][3] = c4227;
+            qp.h[3][4] = c4227;
+            qp.h[4][4] = c4231;
+            qp.h[5][0] = c4239;
+            qp.h[0][5] = c4239;
+            qp.h[5][1] = c4243;
+            qp.h[1][5] = c4243;
+            qp.h[5][2] = c4247;
+            qp.h[2][5] = c4247;
+            qp.h[5][3] = c4251;
+            qp.h[3][5] = c4251;
+            qp.h[5][4] = c4255;
+            qp.h[4][5] = c4255;
+            qp.h[5][5] = c4259;
+            qp.g[0] = c4155;
+            qp.g[1] = c4163;
+            qp.g[2] = c4175;
+            qp.g[3] = c4191;
+            qp.g[4] = c4211;
+            qp.g[5] = c4235;
         }
     }
     #[inline(always)]
@@ -4906,14 +1742,8 @@ for ObstacleUnicycleKernels<T> {
     ) {
         let p = params.scalars();
         let uprev = reference.previous_input.to_array();
-        let lo: [T; 2usize] = [
-            <T as ::mpc_runtime::Scalar>::constant(0.0),
-            <T as ::mpc_runtime::Scalar>::constant(-1.5),
-        ];
-        let hi: [T; 2usize] = [
-            <T as ::mpc_runtime::Scalar>::constant(1.0),
-            <T as ::mpc_runtime::Scalar>::constant(1.5),
-        ];
+        let lo: [T; 2usize] = [T::constant(0.0), T::constant(-1.5)];
+        let hi: [T; 2usize] = [T::constant(1.0), T::constant(1.5)];
         for j in 0..3usize {
             for i in 0..2usize {
                 qp.lb[j * 2usize + i] = lo[i];
@@ -4957,9 +1787,9 @@ for ObstacleUnicycleKernels<T> {
             self.jac[k] = jac;
             let (obs, obs_jac) = ObstacleUnicycle::observe(&next, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
             self.obs[k] = obs;
@@ -4984,23 +1814,11 @@ for ObstacleUnicycleKernels<T> {
         for k in (0..15usize).rev() {
             let obs = &self.obs[k];
             let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
-            dy[0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(10.0)
-                    * (obs[0usize] - reference.track[k][0usize]);
-            dy[1usize]
-                += <T as ::mpc_runtime::Scalar>::constant(10.0)
-                    * (obs[1usize] - reference.track[k][1usize]);
+            dy[0usize] += T::constant(10.0) * (obs[0usize] - reference.track[k][0usize]);
+            dy[1usize] += T::constant(10.0) * (obs[1usize] - reference.track[k][1usize]);
             let c: [[T; 3usize]; 2usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                ],
+                [T::constant(1.0), T::constant(0.0), T::constant(0.0)],
+                [T::constant(0.0), T::constant(1.0), T::constant(0.0)],
             ];
             for o in 0..2usize {
                 for i in 0..3usize {
@@ -5013,10 +1831,7 @@ for ObstacleUnicycleKernels<T> {
             let b: [[T; 2usize]; 3usize] = [
                 [self.jac[k][2usize], self.jac[k][3usize]],
                 [self.jac[k][4usize], self.jac[k][5usize]],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.1),
-                ],
+                [T::constant(0.0), T::constant(0.1)],
             ];
             let m = k.min(2usize);
             for i in 0..2usize {
@@ -5025,21 +1840,9 @@ for ObstacleUnicycleKernels<T> {
                 }
             }
             let a: [[T; 3usize]; 3usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    self.jac[k][0usize],
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    self.jac[k][1usize],
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                ],
+                [T::constant(1.0), T::constant(0.0), self.jac[k][0usize]],
+                [T::constant(0.0), T::constant(1.0), self.jac[k][1usize]],
+                [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
             ];
             lambda = ::core::array::from_fn(|i| {
                 let mut s = <T as ::mpc_runtime::Real>::ZERO;
@@ -5052,44 +1855,34 @@ for ObstacleUnicycleKernels<T> {
         for j in 0..3usize {
             let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
             grad[j * 2usize + 0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.2)
-                    * (moves[j][0usize] - uref[0usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1)
-                        * (moves[j][0usize] - previous);
+                += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                    + T::constant(0.1) * (moves[j][0usize] - previous);
             if j > 0 {
                 grad[(j - 1) * 2usize + 0usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.1)
-                        * (moves[j][0usize] - previous);
+                    -= T::constant(0.1) * (moves[j][0usize] - previous);
             }
         }
         for j in 0..3usize {
             let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
             grad[j * 2usize + 1usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.2)
-                    * (moves[j][1usize] - uref[1usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1)
-                        * (moves[j][1usize] - previous);
+                += T::constant(0.2) * (moves[j][1usize] - uref[1usize])
+                    + T::constant(0.1) * (moves[j][1usize] - previous);
             if j > 0 {
                 grad[(j - 1) * 2usize + 1usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.1)
-                        * (moves[j][1usize] - previous);
+                    -= T::constant(0.1) * (moves[j][1usize] - previous);
             }
         }
         for j in 0..3usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
         }
         for j in 0..3usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
         }
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -5117,9 +1910,9 @@ for ObstacleUnicycleKernels<T> {
             states[k] = x;
             let obs = ObstacleUnicycle::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
                 cost += ObstacleUnicycle::penalty0_value(&x, &p, &e);
             }
@@ -5128,17 +1921,13 @@ for ObstacleUnicycleKernels<T> {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
         }
         for j in 0..3usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
         }
         (cost, states)
     }
@@ -5599,78 +2388,47 @@ impl ObstacleUnicycleExact {
         p: &[S; 0usize],
         e: &[S; 3usize],
     ) -> (S, [S; 2usize], [S; 3usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t94: S = e[0usize];
-        let t95: S = e[1usize];
-        let t96: S = e[2usize];
-        let t98: S = t0 - t94;
-        let t99: S = t98 * t98;
-        let t100: S = t1 - t95;
-        let t101: S = t100 * t100;
-        let t102: S = t99 + t101;
-        let t105: S = t102 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
-        let t106: S = ::mpc_runtime::Scalar::sqrt(t105);
-        let t107: S = t106 - t96;
-        let t108: S = t107 * t107;
-        let t109: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t108;
-        let t110: S = ::mpc_runtime::Scalar::sqrt(t109);
+        let t98: S = x[0] - e[0];
+        let t100: S = x[1] - e[1];
+        let t106: S = ::mpc_runtime::Scalar::sqrt(
+            t98 * t98 + t100 * t100 + S::constant(0.0001),
+        );
+        let t107: S = t106 - e[2];
+        let t110: S = ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t107 * t107);
         let t111: S = t107 + t110;
-        let t112: S = t111 * t111;
-        let t115: S = t112 * <S as ::mpc_runtime::Scalar>::constant(0.25);
-        let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t115;
-        let t116_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t116;
-        let t117: S = <S as ::mpc_runtime::Scalar>::constant(0.5) * t116_inv;
-        let t255: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t98;
-        let t256: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t106;
-        let t256_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t256;
-        let t258: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t107;
-        let t260: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t110;
-        let t260_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t260;
-        let t263: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t111;
-        let t269: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t100;
+        let t116: S = S::constant(0.01) + t111 * t111 * S::constant(0.25);
+        let t116_inv: S = S::constant(1.0) / t116;
+        let t117: S = S::constant(0.5) * t116_inv;
+        let t255: S = S::constant(2.0) * t98;
+        let t256: S = S::constant(2.0) * t106;
+        let t256_inv: S = S::constant(1.0) / t256;
+        let t258: S = S::constant(2.0) * t107;
+        let t260: S = S::constant(2.0) * t110;
+        let t260_inv: S = S::constant(1.0) / t260;
+        let t263: S = S::constant(2.0) * t111;
+        let t269: S = S::constant(2.0) * t100;
         let t484: S = t256_inv;
-        let t485: S = t258 * t484;
-        let t486: S = t485 * t260_inv;
+        let t486: S = t258 * t484 * t260_inv;
         let t487: S = t484 + t486;
-        let t488: S = t263 * t487;
-        let t489: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t488;
-        let t490: S = t117 * t489;
-        let t491: S = -t490;
-        let t492: S = t491 * t116_inv;
-        let t493: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t484;
-        let t499: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t486;
-        let t504: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t487;
-        let t536: S = t484 * t493;
-        let t537: S = -t536;
-        let t538: S = t537 * t256_inv;
-        let t539: S = t258 * t538;
-        let t540: S = t536 + t539;
-        let t541: S = t486 * t499;
-        let t542: S = t540 - t541;
-        let t543: S = t542 * t260_inv;
-        let t544: S = t538 + t543;
-        let t545: S = t487 * t504;
-        let t546: S = t263 * t544;
-        let t547: S = t545 + t546;
-        let t548: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t547;
+        let t489: S = S::constant(0.25) * (t263 * t487);
+        let t492: S = -(t117 * t489) * t116_inv;
+        let t536: S = t484 * (S::constant(2.0) * t484);
+        let t538: S = -t536 * t256_inv;
         let t549: S = t489 * t492;
-        let t550: S = t117 * t548;
-        let t551: S = t549 + t550;
-        let t552: S = -t551;
-        let t553: S = t552 - t549;
-        let t554: S = t553 * t116_inv;
+        let t554: S = (-(t549
+            + t117
+                * (S::constant(0.25)
+                    * (t487 * (S::constant(2.0) * t487)
+                        + t263
+                            * (t538
+                                + (t536 + t258 * t538 - t486 * (S::constant(2.0) * t486))
+                                    * t260_inv)))) - t549) * t116_inv;
         let t555: S = t255 * t492;
         let t556: S = t269 * t492;
-        let t557: S = t255 * t255;
-        let t558: S = t554 * t557;
-        let t559: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t492;
-        let t560: S = t558 + t559;
-        let t606: S = t255 * t269;
-        let t607: S = t554 * t606;
-        let t608: S = t269 * t269;
-        let t609: S = t554 * t608;
-        let t610: S = t559 + t609;
+        let t559: S = S::constant(2.0) * t492;
+        let t560: S = t554 * (t255 * t255) + t559;
+        let t607: S = t554 * (t255 * t269);
+        let t610: S = t559 + t554 * (t269 * t269);
         (t117, [t555, t556], [t560, t607, t610])
     }
     ///Penalty 0's value alone (what the objective sums).
@@ -5681,27 +2439,15 @@ impl ObstacleUnicycleExact {
         p: &[S; 0usize],
         e: &[S; 3usize],
     ) -> S {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t94: S = e[0usize];
-        let t95: S = e[1usize];
-        let t96: S = e[2usize];
-        let t98: S = t0 - t94;
-        let t99: S = t98 * t98;
-        let t100: S = t1 - t95;
-        let t101: S = t100 * t100;
-        let t102: S = t99 + t101;
-        let t105: S = t102 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
-        let t106: S = ::mpc_runtime::Scalar::sqrt(t105);
-        let t107: S = t106 - t96;
-        let t108: S = t107 * t107;
-        let t109: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t108;
-        let t110: S = ::mpc_runtime::Scalar::sqrt(t109);
-        let t111: S = t107 + t110;
-        let t112: S = t111 * t111;
-        let t115: S = t112 * <S as ::mpc_runtime::Scalar>::constant(0.25);
-        let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t115;
-        let t117: S = <S as ::mpc_runtime::Scalar>::constant(0.5) / t116;
+        let t98: S = x[0] - e[0];
+        let t100: S = x[1] - e[1];
+        let t107: S = ::mpc_runtime::Scalar::sqrt(
+            t98 * t98 + t100 * t100 + S::constant(0.0001),
+        ) - e[2];
+        let t111: S = t107
+            + ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t107 * t107);
+        let t117: S = S::constant(0.5)
+            / (S::constant(0.01) + t111 * t111 * S::constant(0.25));
         t117
     }
     ///Penalty 0's value and gradient (what the objective's gradient sums), without its Hessian.
@@ -5712,45 +2458,26 @@ impl ObstacleUnicycleExact {
         p: &[S; 0usize],
         e: &[S; 3usize],
     ) -> (S, [S; 2usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t94: S = e[0usize];
-        let t95: S = e[1usize];
-        let t96: S = e[2usize];
-        let t98: S = t0 - t94;
-        let t99: S = t98 * t98;
-        let t100: S = t1 - t95;
-        let t101: S = t100 * t100;
-        let t102: S = t99 + t101;
-        let t105: S = t102 + <S as ::mpc_runtime::Scalar>::constant(0.0001);
-        let t106: S = ::mpc_runtime::Scalar::sqrt(t105);
-        let t107: S = t106 - t96;
-        let t108: S = t107 * t107;
-        let t109: S = <S as ::mpc_runtime::Scalar>::constant(0.0001) + t108;
-        let t110: S = ::mpc_runtime::Scalar::sqrt(t109);
+        let t98: S = x[0] - e[0];
+        let t100: S = x[1] - e[1];
+        let t106: S = ::mpc_runtime::Scalar::sqrt(
+            t98 * t98 + t100 * t100 + S::constant(0.0001),
+        );
+        let t107: S = t106 - e[2];
+        let t110: S = ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t107 * t107);
         let t111: S = t107 + t110;
-        let t112: S = t111 * t111;
-        let t115: S = t112 * <S as ::mpc_runtime::Scalar>::constant(0.25);
-        let t116: S = <S as ::mpc_runtime::Scalar>::constant(0.01) + t115;
-        let t116_inv: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t116;
-        let t117: S = <S as ::mpc_runtime::Scalar>::constant(0.5) * t116_inv;
-        let t255: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t98;
-        let t256: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t106;
-        let t258: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t107;
-        let t260: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t110;
-        let t263: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t111;
-        let t269: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t100;
-        let t484: S = <S as ::mpc_runtime::Scalar>::constant(1.0) / t256;
-        let t485: S = t258 * t484;
-        let t486: S = t485 / t260;
-        let t487: S = t484 + t486;
-        let t488: S = t263 * t487;
-        let t489: S = <S as ::mpc_runtime::Scalar>::constant(0.25) * t488;
-        let t490: S = t117 * t489;
-        let t491: S = -t490;
-        let t492: S = t491 * t116_inv;
-        let t555: S = t255 * t492;
-        let t556: S = t269 * t492;
+        let t116: S = S::constant(0.01) + t111 * t111 * S::constant(0.25);
+        let t116_inv: S = S::constant(1.0) / t116;
+        let t117: S = S::constant(0.5) * t116_inv;
+        let t484: S = S::constant(1.0) / (S::constant(2.0) * t106);
+        let t492: S = -(t117
+            * (S::constant(0.25)
+                * (S::constant(2.0) * t111
+                    * (t484
+                        + S::constant(2.0) * t107 * t484 / (S::constant(2.0) * t110)))))
+            * t116_inv;
+        let t555: S = S::constant(2.0) * t98 * t492;
+        let t556: S = S::constant(2.0) * t100 * t492;
         (t117, [t555, t556])
     }
     ///The declared continuous dynamics: `x' = f(x, u, p)`.
@@ -5760,13 +2487,11 @@ impl ObstacleUnicycleExact {
         u: &[S; 2usize],
         p: &[S; 0usize],
     ) -> [S; 3usize] {
-        let t2: S = x[2usize];
-        let t3: S = u[0usize];
-        let t4: S = u[1usize];
-        let t5: S = ::mpc_runtime::Scalar::cos(t2);
-        let t6: S = t3 * t5;
-        let t7: S = ::mpc_runtime::Scalar::sin(t2);
-        let t8: S = t3 * t7;
+        let t2: S = x[2];
+        let t3: S = u[0];
+        let t4: S = u[1];
+        let t6: S = t3 * ::mpc_runtime::Scalar::cos(t2);
+        let t8: S = t3 * ::mpc_runtime::Scalar::sin(t2);
         [t6, t8, t4]
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
@@ -5777,71 +2502,39 @@ impl ObstacleUnicycleExact {
         u: &[S; 2usize],
         p: &[S; 0usize],
     ) -> [S; 3usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t3: S = u[0usize];
-        let t4: S = u[1usize];
-        let t5: S = ::mpc_runtime::Scalar::cos(t2);
-        let t6: S = t3 * t5;
-        let t7: S = ::mpc_runtime::Scalar::sin(t2);
-        let t8: S = t3 * t7;
-        let t14: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.025);
+        let t2: S = x[2];
+        let t3: S = u[0];
+        let t4: S = u[1];
+        let t14: S = t4 * S::constant(0.025);
         let t15: S = t2 + t14;
-        let t16: S = ::mpc_runtime::Scalar::cos(t15);
-        let t17: S = t3 * t16;
-        let t18: S = ::mpc_runtime::Scalar::sin(t15);
-        let t19: S = t3 * t18;
-        let t29: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.05);
+        let t17: S = t3 * ::mpc_runtime::Scalar::cos(t15);
+        let t19: S = t3 * ::mpc_runtime::Scalar::sin(t15);
+        let t29: S = t4 * S::constant(0.05);
         let t30: S = t2 + t29;
-        let t31: S = ::mpc_runtime::Scalar::cos(t30);
-        let t32: S = t3 * t31;
-        let t33: S = ::mpc_runtime::Scalar::sin(t30);
-        let t34: S = t3 * t33;
-        let t35: S = t17 + t17;
-        let t37: S = t35 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t38: S = t6 + t37;
-        let t39: S = t32 + t38;
-        let t41: S = t39 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333);
-        let t42: S = t0 + t41;
-        let t43: S = t19 + t19;
-        let t44: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t43;
-        let t45: S = t8 + t44;
-        let t46: S = t34 + t45;
-        let t47: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t46;
-        let t48: S = t1 + t47;
-        let t49: S = t4 + t4;
-        let t50: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t49;
-        let t51: S = t4 + t50;
-        let t52: S = t4 + t51;
-        let t53: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t52;
+        let t53: S = S::constant(0.008333333333333333)
+            * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
         let t54: S = t2 + t53;
-        let t55: S = ::mpc_runtime::Scalar::cos(t54);
-        let t56: S = t3 * t55;
-        let t57: S = ::mpc_runtime::Scalar::sin(t54);
-        let t58: S = t3 * t57;
         let t63: S = t14 + t54;
-        let t64: S = ::mpc_runtime::Scalar::cos(t63);
-        let t65: S = t3 * t64;
-        let t66: S = ::mpc_runtime::Scalar::sin(t63);
-        let t67: S = t3 * t66;
+        let t65: S = t3 * ::mpc_runtime::Scalar::cos(t63);
+        let t67: S = t3 * ::mpc_runtime::Scalar::sin(t63);
         let t76: S = t29 + t54;
-        let t77: S = ::mpc_runtime::Scalar::cos(t76);
-        let t78: S = t3 * t77;
-        let t79: S = ::mpc_runtime::Scalar::sin(t76);
-        let t80: S = t3 * t79;
-        let t81: S = t65 + t65;
-        let t82: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t81;
-        let t83: S = t56 + t82;
-        let t84: S = t78 + t83;
-        let t85: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t84;
-        let t86: S = t42 + t85;
-        let t87: S = t67 + t67;
-        let t88: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t87;
-        let t89: S = t58 + t88;
-        let t90: S = t80 + t89;
-        let t91: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t90;
-        let t92: S = t48 + t91;
+        let t86: S = x[0]
+            + (t3 * ::mpc_runtime::Scalar::cos(t30)
+                + (t3 * ::mpc_runtime::Scalar::cos(t2) + (t17 + t17) * S::constant(2.0)))
+                * S::constant(0.008333333333333333)
+            + S::constant(0.008333333333333333)
+                * (t3 * ::mpc_runtime::Scalar::cos(t76)
+                    + (t3 * ::mpc_runtime::Scalar::cos(t54)
+                        + S::constant(2.0) * (t65 + t65)));
+        let t92: S = x[1]
+            + S::constant(0.008333333333333333)
+                * (t3 * ::mpc_runtime::Scalar::sin(t30)
+                    + (t3 * ::mpc_runtime::Scalar::sin(t2)
+                        + S::constant(2.0) * (t19 + t19)))
+            + S::constant(0.008333333333333333)
+                * (t3 * ::mpc_runtime::Scalar::sin(t76)
+                    + (t3 * ::mpc_runtime::Scalar::sin(t54)
+                        + S::constant(2.0) * (t67 + t67)));
         let t93: S = t53 + t54;
         [t86, t92, t93]
     }
@@ -5862,49 +2555,28 @@ impl ObstacleUnicycleExact {
         u: &[S; 2usize],
         p: &[S; 0usize],
     ) -> ([S; 3usize], [S; 16usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t3: S = u[0usize];
-        let t4: S = u[1usize];
+        let t2: S = x[2];
+        let t3: S = u[0];
+        let t4: S = u[1];
         let t5: S = ::mpc_runtime::Scalar::cos(t2);
-        let t6: S = t3 * t5;
         let t7: S = ::mpc_runtime::Scalar::sin(t2);
-        let t8: S = t3 * t7;
-        let t14: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.025);
+        let t14: S = t4 * S::constant(0.025);
         let t15: S = t2 + t14;
         let t16: S = ::mpc_runtime::Scalar::cos(t15);
         let t17: S = t3 * t16;
         let t18: S = ::mpc_runtime::Scalar::sin(t15);
         let t19: S = t3 * t18;
-        let t29: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.05);
+        let t29: S = t4 * S::constant(0.05);
         let t30: S = t2 + t29;
         let t31: S = ::mpc_runtime::Scalar::cos(t30);
-        let t32: S = t3 * t31;
         let t33: S = ::mpc_runtime::Scalar::sin(t30);
-        let t34: S = t3 * t33;
-        let t35: S = t17 + t17;
-        let t37: S = t35 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t38: S = t6 + t37;
-        let t39: S = t32 + t38;
-        let t41: S = t39 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333);
-        let t42: S = t0 + t41;
-        let t43: S = t19 + t19;
-        let t44: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t43;
-        let t45: S = t8 + t44;
-        let t46: S = t34 + t45;
-        let t47: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t46;
-        let t48: S = t1 + t47;
-        let t49: S = t4 + t4;
-        let t50: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t49;
-        let t51: S = t4 + t50;
-        let t52: S = t4 + t51;
-        let t53: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t52;
+        let t41: S = (t3 * t31 + (t3 * t5 + (t17 + t17) * S::constant(2.0)))
+            * S::constant(0.008333333333333333);
+        let t53: S = S::constant(0.008333333333333333)
+            * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
         let t54: S = t2 + t53;
         let t55: S = ::mpc_runtime::Scalar::cos(t54);
-        let t56: S = t3 * t55;
         let t57: S = ::mpc_runtime::Scalar::sin(t54);
-        let t58: S = t3 * t57;
         let t63: S = t14 + t54;
         let t64: S = ::mpc_runtime::Scalar::cos(t63);
         let t65: S = t3 * t64;
@@ -5912,256 +2584,106 @@ impl ObstacleUnicycleExact {
         let t67: S = t3 * t66;
         let t76: S = t29 + t54;
         let t77: S = ::mpc_runtime::Scalar::cos(t76);
-        let t78: S = t3 * t77;
         let t79: S = ::mpc_runtime::Scalar::sin(t76);
-        let t80: S = t3 * t79;
-        let t81: S = t65 + t65;
-        let t82: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t81;
-        let t83: S = t56 + t82;
-        let t84: S = t78 + t83;
-        let t85: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t84;
-        let t86: S = t42 + t85;
-        let t87: S = t67 + t67;
-        let t88: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t87;
-        let t89: S = t58 + t88;
-        let t90: S = t80 + t89;
-        let t91: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t90;
-        let t92: S = t48 + t91;
+        let t85: S = S::constant(0.008333333333333333)
+            * (t3 * t77 + (t3 * t55 + S::constant(2.0) * (t65 + t65)));
+        let t86: S = x[0] + t41 + t85;
+        let t92: S = x[1]
+            + S::constant(0.008333333333333333)
+                * (t3 * t33 + (t3 * t7 + S::constant(2.0) * (t19 + t19)))
+            + S::constant(0.008333333333333333)
+                * (t3 * t79 + (t3 * t57 + S::constant(2.0) * (t67 + t67)));
         let t93: S = t53 + t54;
-        let t120: S = -t7;
-        let t121: S = t3 * t120;
         let t123: S = -t18;
         let t124: S = t3 * t123;
         let t127: S = -t33;
-        let t128: S = t3 * t127;
-        let t129: S = t124 + t124;
-        let t130: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t129;
-        let t131: S = t121 + t130;
-        let t132: S = t128 + t131;
-        let t133: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t132;
         let t134: S = -t57;
-        let t135: S = t3 * t134;
         let t139: S = -t66;
         let t140: S = t3 * t139;
         let t147: S = -t79;
-        let t148: S = t3 * t147;
-        let t149: S = t140 + t140;
-        let t150: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t149;
-        let t151: S = t135 + t150;
-        let t152: S = t148 + t151;
-        let t153: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t152;
-        let t154: S = t133 + t153;
+        let t154: S = S::constant(0.008333333333333333)
+            * (t3 * t127 + (t3 * -t7 + S::constant(2.0) * (t124 + t124)))
+            + S::constant(0.008333333333333333)
+                * (t3 * t147 + (t3 * t134 + S::constant(2.0) * (t140 + t140)));
         let t155: S = t41 + t85;
-        let t158: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t16;
-        let t162: S = t16 + t16;
-        let t163: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t162;
-        let t164: S = t5 + t163;
-        let t165: S = t31 + t164;
-        let t166: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t165;
-        let t167: S = t18 + t18;
-        let t168: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t167;
-        let t169: S = t7 + t168;
-        let t170: S = t33 + t169;
-        let t171: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t170;
-        let t184: S = t64 + t64;
-        let t185: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t184;
-        let t186: S = t55 + t185;
-        let t187: S = t77 + t186;
-        let t188: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t187;
-        let t189: S = t166 + t188;
-        let t190: S = t66 + t66;
-        let t191: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t190;
-        let t192: S = t57 + t191;
-        let t193: S = t79 + t192;
-        let t194: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t193;
-        let t195: S = t171 + t194;
-        let t196: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t123;
+        let t158: S = S::constant(0.025) * t16;
+        let t189: S = S::constant(0.008333333333333333)
+            * (t31 + (t5 + S::constant(2.0) * (t16 + t16)))
+            + S::constant(0.008333333333333333)
+                * (t77 + (t55 + S::constant(2.0) * (t64 + t64)));
+        let t195: S = S::constant(0.008333333333333333)
+            * (t33 + (t7 + S::constant(2.0) * (t18 + t18)))
+            + S::constant(0.008333333333333333)
+                * (t79 + (t57 + S::constant(2.0) * (t66 + t66)));
+        let t196: S = S::constant(0.025) * t123;
         let t197: S = t3 * t196;
         let t198: S = t3 * t158;
-        let t203: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t127;
-        let t204: S = t3 * t203;
-        let t205: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t31;
-        let t206: S = t3 * t205;
-        let t207: S = t197 + t197;
-        let t208: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t207;
-        let t209: S = t204 + t208;
-        let t210: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t209;
-        let t211: S = t198 + t198;
-        let t212: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t211;
-        let t213: S = t206 + t212;
-        let t214: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t213;
-        let t217: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t134;
-        let t218: S = t3 * t217;
-        let t219: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t55;
-        let t220: S = t3 * t219;
-        let t226: S = t139 * <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001);
+        let t203: S = S::constant(0.05) * t127;
+        let t205: S = S::constant(0.05) * t31;
+        let t217: S = S::constant(0.05) * t134;
+        let t219: S = S::constant(0.05) * t55;
+        let t226: S = t139 * S::constant(0.07500000000000001);
         let t227: S = t3 * t226;
-        let t228: S = t64 * <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001);
+        let t228: S = t64 * S::constant(0.07500000000000001);
         let t229: S = t3 * t228;
-        let t239: S = t147 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t240: S = t3 * t239;
-        let t241: S = t77 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t242: S = t3 * t241;
-        let t243: S = t227 + t227;
-        let t244: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t243;
-        let t245: S = t218 + t244;
-        let t246: S = t240 + t245;
-        let t247: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t246;
-        let t248: S = t210 + t247;
-        let t249: S = t229 + t229;
-        let t250: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t249;
-        let t251: S = t220 + t250;
-        let t252: S = t242 + t251;
-        let t253: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t252;
-        let t254: S = t214 + t253;
-        let t279: S = -t5;
-        let t280: S = t3 * t279;
+        let t239: S = t147 * S::constant(0.1);
+        let t241: S = t77 * S::constant(0.1);
+        let t248: S = S::constant(0.008333333333333333)
+            * (t3 * t203 + S::constant(2.0) * (t197 + t197))
+            + S::constant(0.008333333333333333)
+                * (t3 * t239 + (t3 * t217 + S::constant(2.0) * (t227 + t227)));
+        let t254: S = S::constant(0.008333333333333333)
+            * (t3 * t205 + S::constant(2.0) * (t198 + t198))
+            + S::constant(0.008333333333333333)
+                * (t3 * t241 + (t3 * t219 + S::constant(2.0) * (t229 + t229)));
         let t282: S = -t16;
         let t283: S = t3 * t282;
         let t286: S = -t31;
-        let t287: S = t3 * t286;
-        let t288: S = t283 + t283;
-        let t289: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t288;
-        let t290: S = t280 + t289;
-        let t291: S = t287 + t290;
-        let t292: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t291;
         let t293: S = -t55;
-        let t294: S = t3 * t293;
         let t297: S = -t64;
         let t298: S = t3 * t297;
         let t303: S = -t77;
-        let t304: S = t3 * t303;
-        let t305: S = t298 + t298;
-        let t306: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t305;
-        let t307: S = t294 + t306;
-        let t308: S = t304 + t307;
-        let t309: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t308;
-        let t310: S = t292 + t309;
-        let t313: S = t123 - t18;
-        let t314: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t313;
-        let t315: S = t314 - t7;
-        let t316: S = t315 - t33;
-        let t317: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t316;
-        let t324: S = t139 - t66;
-        let t325: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t324;
-        let t326: S = t325 - t57;
-        let t327: S = t326 - t79;
-        let t328: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t327;
-        let t329: S = t317 + t328;
-        let t330: S = -t158;
-        let t334: S = -t205;
-        let t340: S = -t219;
-        let t344: S = -t228;
-        let t350: S = -t241;
-        let t359: S = t123
-            * <S as ::mpc_runtime::Scalar>::constant(0.0006250000000000001);
-        let t364: S = t196 + t196;
-        let t365: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t364;
-        let t366: S = t203 + t365;
-        let t367: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t366;
-        let t368: S = t158 + t158;
-        let t369: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t368;
-        let t370: S = t205 + t369;
-        let t371: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t370;
-        let t386: S = t226 + t226;
-        let t387: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t386;
-        let t388: S = t217 + t387;
-        let t389: S = t239 + t388;
-        let t390: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t389;
-        let t391: S = t367 + t390;
-        let t392: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t282;
-        let t393: S = t3 * t392;
-        let t396: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t286;
-        let t397: S = t3 * t396;
-        let t398: S = t393 + t393;
-        let t399: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t398;
-        let t400: S = t397 + t399;
-        let t401: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t400;
-        let t402: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t293;
-        let t403: S = t3 * t402;
-        let t406: S = <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001) * t297;
-        let t407: S = t3 * t406;
-        let t412: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t303;
-        let t413: S = t3 * t412;
-        let t414: S = t407 + t407;
-        let t415: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t414;
-        let t416: S = t403 + t415;
-        let t417: S = t413 + t416;
-        let t418: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t417;
-        let t419: S = t401 + t418;
-        let t420: S = t228 + t228;
-        let t421: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t420;
-        let t422: S = t219 + t421;
-        let t423: S = t241 + t422;
-        let t424: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t423;
-        let t425: S = t371 + t424;
-        let t426: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t330;
-        let t427: S = t3 * t426;
-        let t428: S = t3 * t359;
-        let t433: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t334;
-        let t434: S = t3 * t433;
-        let t436: S = t127
-            * <S as ::mpc_runtime::Scalar>::constant(0.0025000000000000005);
-        let t437: S = t3 * t436;
-        let t438: S = t427 + t427;
-        let t439: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t438;
-        let t440: S = t434 + t439;
-        let t441: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t440;
-        let t442: S = t428 + t428;
-        let t443: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t442;
-        let t444: S = t437 + t443;
-        let t445: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t444;
-        let t446: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t340;
-        let t447: S = t3 * t446;
-        let t448: S = t134
-            * <S as ::mpc_runtime::Scalar>::constant(0.0025000000000000005);
-        let t449: S = t3 * t448;
-        let t454: S = <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001) * t344;
-        let t455: S = t3 * t454;
-        let t457: S = t139
-            * <S as ::mpc_runtime::Scalar>::constant(0.0056250000000000015);
-        let t458: S = t3 * t457;
-        let t467: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t350;
-        let t468: S = t3 * t467;
-        let t470: S = t147
-            * <S as ::mpc_runtime::Scalar>::constant(0.010000000000000002);
-        let t471: S = t3 * t470;
-        let t472: S = t455 + t455;
-        let t473: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t472;
-        let t474: S = t447 + t473;
-        let t475: S = t468 + t474;
-        let t476: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t475;
-        let t477: S = t441 + t476;
-        let t478: S = t458 + t458;
-        let t479: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t478;
-        let t480: S = t449 + t479;
-        let t481: S = t471 + t480;
-        let t482: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t481;
-        let t483: S = t445 + t482;
+        let t310: S = S::constant(0.008333333333333333)
+            * (t3 * t286 + (t3 * -t5 + S::constant(2.0) * (t283 + t283)))
+            + S::constant(0.008333333333333333)
+                * (t3 * t303 + (t3 * t293 + S::constant(2.0) * (t298 + t298)));
+        let t329: S = S::constant(0.008333333333333333)
+            * (S::constant(2.0) * (t123 - t18) - t7 - t33)
+            + S::constant(0.008333333333333333)
+                * (S::constant(2.0) * (t139 - t66) - t57 - t79);
+        let t391: S = S::constant(0.008333333333333333)
+            * (t203 + S::constant(2.0) * (t196 + t196))
+            + S::constant(0.008333333333333333)
+                * (t239 + (t217 + S::constant(2.0) * (t226 + t226)));
+        let t393: S = t3 * (S::constant(0.025) * t282);
+        let t407: S = t3 * (S::constant(0.07500000000000001) * t297);
+        let t419: S = S::constant(0.008333333333333333)
+            * (t3 * (S::constant(0.05) * t286) + S::constant(2.0) * (t393 + t393))
+            + S::constant(0.008333333333333333)
+                * (t3 * (S::constant(0.1) * t303)
+                    + (t3 * (S::constant(0.05) * t293)
+                        + S::constant(2.0) * (t407 + t407)));
+        let t425: S = S::constant(0.008333333333333333)
+            * (t205 + S::constant(2.0) * (t158 + t158))
+            + S::constant(0.008333333333333333)
+                * (t241 + (t219 + S::constant(2.0) * (t228 + t228)));
+        let t427: S = t3 * (S::constant(0.025) * -t158);
+        let t428: S = t3 * (t123 * S::constant(0.0006250000000000001));
+        let t455: S = t3 * (S::constant(0.07500000000000001) * -t228);
+        let t458: S = t3 * (t139 * S::constant(0.0056250000000000015));
+        let t477: S = S::constant(0.008333333333333333)
+            * (t3 * (S::constant(0.05) * -t205) + S::constant(2.0) * (t427 + t427))
+            + S::constant(0.008333333333333333)
+                * (t3 * (S::constant(0.1) * -t241)
+                    + (t3 * (S::constant(0.05) * -t219)
+                        + S::constant(2.0) * (t455 + t455)));
+        let t483: S = S::constant(0.008333333333333333)
+            * (t3 * (t127 * S::constant(0.0025000000000000005))
+                + S::constant(2.0) * (t428 + t428))
+            + S::constant(0.008333333333333333)
+                * (t3 * (t147 * S::constant(0.010000000000000002))
+                    + (t3 * (t134 * S::constant(0.0025000000000000005))
+                        + S::constant(2.0) * (t458 + t458)));
         (
             [t86, t92, t93],
             [
@@ -6191,8 +2713,8 @@ impl ObstacleUnicycleExact {
         x: &[S; 3usize],
         p: &[S; 0usize],
     ) -> ([S; 2usize], [S; 0usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
+        let t0: S = x[0];
+        let t1: S = x[1];
         ([t0, t1], [])
     }
     /// The observed quantities alone (what the objective needs).
@@ -6202,8 +2724,8 @@ impl ObstacleUnicycleExact {
         x: &[S; 3usize],
         p: &[S; 0usize],
     ) -> [S; 2usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
+        let t0: S = x[0];
+        let t1: S = x[1];
         [t0, t1]
     }
 }
@@ -6371,9 +2893,9 @@ for ObstacleUnicycleExactKernels<T> {
             finite_model = finite_model & finite(&next) & finite(&obs)
                 & finite(&obs_jac);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             let mut h = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
@@ -6397,17 +2919,13 @@ for ObstacleUnicycleExactKernels<T> {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
         }
         for j in 0..3usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
         }
         if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -6424,50 +2942,26 @@ for ObstacleUnicycleExactKernels<T> {
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         {
-            let c0: T = moves[0usize][0usize];
-            let c1: T = moves[0usize][1usize];
-            let c2: T = moves[1usize][0usize];
-            let c3: T = moves[1usize][1usize];
-            let c4: T = moves[2usize][0usize];
-            let c5: T = moves[2usize][1usize];
-            let c6: T = uref[0usize];
-            let c7: T = uref[1usize];
-            let c8: T = uprev[0usize];
-            let c9: T = uprev[1usize];
-            let c13: T = c6 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c15: T = c8 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c16: T = c13 + c15;
-            let c17: T = c7 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c18: T = c9 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c19: T = c17 + c18;
-            let c21: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.4);
-            let c22: T = c16 + c21;
-            let c23: T = c2 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c24: T = c22 + c23;
-            let c25: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.4);
-            let c26: T = c19 + c25;
-            let c27: T = c3 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c28: T = c26 + c27;
-            let c29: T = c0 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c30: T = c13 + c29;
-            let c31: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.4);
-            let c32: T = c30 + c31;
-            let c33: T = c4 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c34: T = c32 + c33;
-            let c35: T = c1 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c36: T = c17 + c35;
-            let c37: T = c3 * <T as ::mpc_runtime::Scalar>::constant(0.4);
-            let c38: T = c36 + c37;
-            let c39: T = c5 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c40: T = c38 + c39;
-            let c41: T = c13 + c23;
-            let c42: T = c4
-                * <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004);
-            let c43: T = c41 + c42;
-            let c44: T = c17 + c27;
-            let c45: T = c5
-                * <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004);
-            let c46: T = c44 + c45;
+            let c0: T = moves[0][0];
+            let c1: T = moves[0][1];
+            let c2: T = moves[1][0];
+            let c3: T = moves[1][1];
+            let c4: T = moves[2][0];
+            let c5: T = moves[2][1];
+            let c13: T = uref[0] * T::constant(-0.2);
+            let c17: T = uref[1] * T::constant(-0.2);
+            let c23: T = c2 * T::constant(-0.1);
+            let c24: T = c13 + uprev[0] * T::constant(-0.1) + c0 * T::constant(0.4)
+                + c23;
+            let c27: T = c3 * T::constant(-0.1);
+            let c28: T = c17 + uprev[1] * T::constant(-0.1) + c1 * T::constant(0.4)
+                + c27;
+            let c34: T = c13 + c0 * T::constant(-0.1) + c2 * T::constant(0.4)
+                + c4 * T::constant(-0.1);
+            let c40: T = c17 + c1 * T::constant(-0.1) + c3 * T::constant(0.4)
+                + c5 * T::constant(-0.1);
+            let c43: T = c13 + c23 + c4 * T::constant(0.30000000000000004);
+            let c46: T = c17 + c27 + c5 * T::constant(0.30000000000000004);
             self.gsum[0usize] = c24;
             self.gsum[1usize] = c28;
             self.gsum[2usize] = c34;
@@ -6475,929 +2969,270 @@ for ObstacleUnicycleExactKernels<T> {
             self.gsum[4usize] = c43;
             self.gsum[5usize] = c46;
         }
-        self.hsum[0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.4);
-        self.hsum[1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.4);
-        self.hsum[2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(-0.1);
-        self.hsum[2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.4);
-        self.hsum[3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(-0.1);
-        self.hsum[3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[3usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.4);
-        self.hsum[4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(-0.1);
-        self.hsum[4usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[4usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.30000000000000004,
-        );
-        self.hsum[5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[5usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(-0.1);
-        self.hsum[5usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[5usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.30000000000000004,
-        );
+        self.hsum[0usize][0usize] = T::constant(0.4);
+        self.hsum[1usize][0usize] = T::constant(0.0);
+        self.hsum[1usize][1usize] = T::constant(0.4);
+        self.hsum[2usize][0usize] = T::constant(-0.1);
+        self.hsum[2usize][1usize] = T::constant(0.0);
+        self.hsum[2usize][2usize] = T::constant(0.4);
+        self.hsum[3usize][0usize] = T::constant(0.0);
+        self.hsum[3usize][1usize] = T::constant(-0.1);
+        self.hsum[3usize][2usize] = T::constant(0.0);
+        self.hsum[3usize][3usize] = T::constant(0.4);
+        self.hsum[4usize][0usize] = T::constant(0.0);
+        self.hsum[4usize][1usize] = T::constant(0.0);
+        self.hsum[4usize][2usize] = T::constant(-0.1);
+        self.hsum[4usize][3usize] = T::constant(0.0);
+        self.hsum[4usize][4usize] = T::constant(0.30000000000000004);
+        self.hsum[5usize][0usize] = T::constant(0.0);
+        self.hsum[5usize][1usize] = T::constant(0.0);
+        self.hsum[5usize][2usize] = T::constant(0.0);
+        self.hsum[5usize][3usize] = T::constant(-0.1);
+        self.hsum[5usize][4usize] = T::constant(0.0);
+        self.hsum[5usize][5usize] = T::constant(0.30000000000000004);
         self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 3usize];
         self.curv = [[<T as ::mpc_runtime::Real>::ZERO; 21usize]; 3usize];
         for k in 0..14usize {
             {
-                let c7: T = self.sens[0usize][0usize];
-                let c8: T = self.sens[0usize][1usize];
-                let c9: T = self.sens[0usize][2usize];
-                let c10: T = self.sens[0usize][3usize];
-                let c11: T = self.sens[0usize][4usize];
-                let c12: T = self.sens[0usize][5usize];
-                let c13: T = self.sens[1usize][0usize];
-                let c14: T = self.sens[1usize][1usize];
-                let c15: T = self.sens[1usize][2usize];
-                let c16: T = self.sens[1usize][3usize];
-                let c17: T = self.sens[1usize][4usize];
-                let c18: T = self.sens[1usize][5usize];
-                let c19: T = self.sens[2usize][0usize];
-                let c20: T = self.sens[2usize][1usize];
-                let c21: T = self.sens[2usize][2usize];
-                let c22: T = self.sens[2usize][3usize];
-                let c23: T = self.sens[2usize][4usize];
-                let c24: T = self.sens[2usize][5usize];
-                let c25: T = self.hsum[0usize][0usize];
-                let c26: T = self.hsum[1usize][0usize];
-                let c27: T = self.hsum[1usize][1usize];
-                let c28: T = self.hsum[2usize][0usize];
-                let c29: T = self.hsum[2usize][1usize];
-                let c30: T = self.hsum[2usize][2usize];
-                let c31: T = self.hsum[3usize][0usize];
-                let c32: T = self.hsum[3usize][1usize];
-                let c33: T = self.hsum[3usize][2usize];
-                let c34: T = self.hsum[3usize][3usize];
-                let c35: T = self.hsum[4usize][0usize];
-                let c36: T = self.hsum[4usize][1usize];
-                let c37: T = self.hsum[4usize][2usize];
-                let c38: T = self.hsum[4usize][3usize];
-                let c39: T = self.hsum[4usize][4usize];
-                let c40: T = self.hsum[5usize][0usize];
-                let c41: T = self.hsum[5usize][1usize];
-                let c42: T = self.hsum[5usize][2usize];
-                let c43: T = self.hsum[5usize][3usize];
-                let c44: T = self.hsum[5usize][4usize];
-                let c45: T = self.hsum[5usize][5usize];
-                let c46: T = self.gsum[0usize];
-                let c47: T = self.gsum[1usize];
-                let c48: T = self.gsum[2usize];
-                let c49: T = self.gsum[3usize];
-                let c50: T = self.gsum[4usize];
-                let c51: T = self.gsum[5usize];
-                let c52: T = self.curv[0usize][0usize];
-                let c53: T = self.curv[0usize][1usize];
-                let c54: T = self.curv[0usize][2usize];
-                let c55: T = self.curv[0usize][3usize];
-                let c56: T = self.curv[0usize][4usize];
-                let c57: T = self.curv[0usize][5usize];
-                let c58: T = self.curv[0usize][6usize];
-                let c59: T = self.curv[0usize][7usize];
-                let c60: T = self.curv[0usize][8usize];
-                let c61: T = self.curv[0usize][9usize];
-                let c62: T = self.curv[0usize][10usize];
-                let c63: T = self.curv[0usize][11usize];
-                let c64: T = self.curv[0usize][12usize];
-                let c65: T = self.curv[0usize][13usize];
-                let c66: T = self.curv[0usize][14usize];
-                let c67: T = self.curv[0usize][15usize];
-                let c68: T = self.curv[0usize][16usize];
-                let c69: T = self.curv[0usize][17usize];
-                let c70: T = self.curv[0usize][18usize];
-                let c71: T = self.curv[0usize][19usize];
-                let c72: T = self.curv[0usize][20usize];
-                let c73: T = self.curv[1usize][0usize];
-                let c74: T = self.curv[1usize][1usize];
-                let c75: T = self.curv[1usize][2usize];
-                let c76: T = self.curv[1usize][3usize];
-                let c77: T = self.curv[1usize][4usize];
-                let c78: T = self.curv[1usize][5usize];
-                let c79: T = self.curv[1usize][6usize];
-                let c80: T = self.curv[1usize][7usize];
-                let c81: T = self.curv[1usize][8usize];
-                let c82: T = self.curv[1usize][9usize];
-                let c83: T = self.curv[1usize][10usize];
-                let c84: T = self.curv[1usize][11usize];
-                let c85: T = self.curv[1usize][12usize];
-                let c86: T = self.curv[1usize][13usize];
-                let c87: T = self.curv[1usize][14usize];
-                let c88: T = self.curv[1usize][15usize];
-                let c89: T = self.curv[1usize][16usize];
-                let c90: T = self.curv[1usize][17usize];
-                let c91: T = self.curv[1usize][18usize];
-                let c92: T = self.curv[1usize][19usize];
-                let c93: T = self.curv[1usize][20usize];
-                let c94: T = self.curv[2usize][0usize];
-                let c95: T = self.curv[2usize][1usize];
-                let c96: T = self.curv[2usize][2usize];
-                let c97: T = self.curv[2usize][3usize];
-                let c98: T = self.curv[2usize][4usize];
-                let c99: T = self.curv[2usize][5usize];
-                let c100: T = self.curv[2usize][6usize];
-                let c101: T = self.curv[2usize][7usize];
-                let c102: T = self.curv[2usize][8usize];
-                let c103: T = self.curv[2usize][9usize];
-                let c104: T = self.curv[2usize][10usize];
-                let c105: T = self.curv[2usize][11usize];
-                let c106: T = self.curv[2usize][12usize];
-                let c107: T = self.curv[2usize][13usize];
-                let c108: T = self.curv[2usize][14usize];
-                let c109: T = self.curv[2usize][15usize];
-                let c110: T = self.curv[2usize][16usize];
-                let c111: T = self.curv[2usize][17usize];
-                let c112: T = self.curv[2usize][18usize];
-                let c113: T = self.curv[2usize][19usize];
-                let c114: T = self.curv[2usize][20usize];
-                let c115: T = if k.min(2usize) == 0usize {
+                let c19: T = self.sens[2][0];
+                let c20: T = self.sens[2][1];
+                let c21: T = self.sens[2][2];
+                let c22: T = self.sens[2][3];
+                let c23: T = self.sens[2][4];
+                let c24: T = self.sens[2][5];
+                let c94: T = self.curv[2][0];
+                let c95: T = self.curv[2][1];
+                let c96: T = self.curv[2][2];
+                let c97: T = self.curv[2][3];
+                let c98: T = self.curv[2][4];
+                let c99: T = self.curv[2][5];
+                let c100: T = self.curv[2][6];
+                let c101: T = self.curv[2][7];
+                let c102: T = self.curv[2][8];
+                let c103: T = self.curv[2][9];
+                let c104: T = self.curv[2][10];
+                let c105: T = self.curv[2][11];
+                let c106: T = self.curv[2][12];
+                let c107: T = self.curv[2][13];
+                let c108: T = self.curv[2][14];
+                let c109: T = self.curv[2][15];
+                let c110: T = self.curv[2][16];
+                let c111: T = self.curv[2][17];
+                let c112: T = self.curv[2][18];
+                let c113: T = self.curv[2][19];
+                let c114: T = self.curv[2][20];
+                let c115: T = if k.min(2) == 0 {
                     <T as ::mpc_runtime::Real>::ONE
                 } else {
                     <T as ::mpc_runtime::Real>::ZERO
                 };
-                let c116: T = if k.min(2usize) == 1usize {
+                let c116: T = if k.min(2) == 1 {
                     <T as ::mpc_runtime::Real>::ONE
                 } else {
                     <T as ::mpc_runtime::Real>::ZERO
                 };
-                let c117: T = if k.min(2usize) == 2usize {
+                let c117: T = if k.min(2) == 2 {
                     <T as ::mpc_runtime::Real>::ONE
                 } else {
                     <T as ::mpc_runtime::Real>::ZERO
                 };
-                let c119: T = self.jac[k][0usize];
-                let c120: T = self.jac[k][1usize];
-                let c121: T = self.jac[k][2usize];
-                let c122: T = self.jac[k][3usize];
-                let c123: T = self.jac[k][4usize];
-                let c124: T = self.jac[k][5usize];
-                let c126: T = self.obs[k][0usize];
-                let c127: T = self.obs[k][1usize];
-                let c128: T = reference.track[k][0usize];
-                let c129: T = reference.track[k][1usize];
-                let c130: T = self.jac[k][6usize];
-                let c131: T = self.jac[k][7usize];
-                let c132: T = self.jac[k][8usize];
-                let c133: T = self.jac[k][9usize];
-                let c134: T = self.jac[k][10usize];
-                let c135: T = self.jac[k][11usize];
-                let c136: T = self.jac[k][12usize];
-                let c137: T = self.jac[k][13usize];
-                let c138: T = self.jac[k][14usize];
-                let c139: T = self.jac[k][15usize];
-                let c140: T = self.pen0_h[k][0usize];
-                let c141: T = self.pen0_h[k][1usize];
-                let c142: T = self.pen0_h[k][2usize];
-                let c143: T = self.pen0_g[k][0usize];
-                let c144: T = self.pen0_g[k][1usize];
-                let c145: T = c19 * c119;
-                let c146: T = c7 + c145;
-                let c147: T = c115 * c121;
-                let c148: T = c146 + c147;
-                let c149: T = c20 * c119;
-                let c150: T = c8 + c149;
-                let c151: T = c115 * c122;
-                let c152: T = c150 + c151;
-                let c153: T = c21 * c119;
-                let c154: T = c9 + c153;
-                let c155: T = c116 * c121;
-                let c156: T = c154 + c155;
-                let c157: T = c22 * c119;
-                let c158: T = c10 + c157;
-                let c159: T = c116 * c122;
-                let c160: T = c158 + c159;
-                let c161: T = c23 * c119;
-                let c162: T = c11 + c161;
-                let c163: T = c117 * c121;
-                let c164: T = c162 + c163;
-                let c165: T = c24 * c119;
-                let c166: T = c12 + c165;
-                let c167: T = c117 * c122;
-                let c168: T = c166 + c167;
-                let c169: T = c19 * c120;
-                let c170: T = c13 + c169;
-                let c171: T = c115 * c123;
-                let c172: T = c170 + c171;
-                let c173: T = c20 * c120;
-                let c174: T = c14 + c173;
-                let c175: T = c115 * c124;
-                let c176: T = c174 + c175;
-                let c177: T = c21 * c120;
-                let c178: T = c15 + c177;
-                let c179: T = c116 * c123;
-                let c180: T = c178 + c179;
-                let c181: T = c22 * c120;
-                let c182: T = c16 + c181;
-                let c183: T = c116 * c124;
-                let c184: T = c182 + c183;
-                let c185: T = c23 * c120;
-                let c186: T = c17 + c185;
-                let c187: T = c117 * c123;
-                let c188: T = c186 + c187;
-                let c189: T = c24 * c120;
-                let c190: T = c18 + c189;
-                let c191: T = c117 * c124;
-                let c192: T = c190 + c191;
-                let c193: T = c115 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-                let c194: T = c20 + c193;
-                let c195: T = c116 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-                let c196: T = c22 + c195;
-                let c197: T = c117 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-                let c198: T = c24 + c197;
-                let c223: T = c126 - c128;
-                let c225: T = c148 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                let c226: T = c223 * c225;
-                let c227: T = c46 + c226;
-                let c228: T = c148 * c225;
-                let c229: T = c25 + c228;
-                let c230: T = c152 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                let c231: T = c223 * c230;
-                let c232: T = c47 + c231;
-                let c233: T = c148 * c230;
-                let c234: T = c26 + c233;
-                let c235: T = c152 * c230;
-                let c236: T = c27 + c235;
-                let c237: T = c156 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                let c238: T = c223 * c237;
-                let c239: T = c48 + c238;
-                let c240: T = c148 * c237;
-                let c241: T = c28 + c240;
-                let c242: T = c152 * c237;
-                let c243: T = c29 + c242;
-                let c244: T = c156 * c237;
-                let c245: T = c30 + c244;
-                let c246: T = c160 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                let c247: T = c223 * c246;
-                let c248: T = c49 + c247;
-                let c249: T = c148 * c246;
-                let c250: T = c31 + c249;
-                let c251: T = c152 * c246;
-                let c252: T = c32 + c251;
-                let c253: T = c156 * c246;
-                let c254: T = c33 + c253;
-                let c255: T = c160 * c246;
-                let c256: T = c34 + c255;
-                let c257: T = c164 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                let c258: T = c223 * c257;
-                let c259: T = c50 + c258;
-                let c260: T = c148 * c257;
-                let c261: T = c35 + c260;
-                let c262: T = c152 * c257;
-                let c263: T = c36 + c262;
-                let c264: T = c156 * c257;
-                let c265: T = c37 + c264;
-                let c266: T = c160 * c257;
-                let c267: T = c38 + c266;
-                let c268: T = c164 * c257;
-                let c269: T = c39 + c268;
-                let c270: T = c168 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                let c271: T = c223 * c270;
-                let c272: T = c51 + c271;
-                let c273: T = c148 * c270;
-                let c274: T = c40 + c273;
-                let c275: T = c152 * c270;
-                let c276: T = c41 + c275;
-                let c277: T = c156 * c270;
-                let c278: T = c42 + c277;
-                let c279: T = c160 * c270;
-                let c280: T = c43 + c279;
-                let c281: T = c164 * c270;
-                let c282: T = c44 + c281;
-                let c283: T = c168 * c270;
-                let c284: T = c45 + c283;
-                let c285: T = c127 - c129;
-                let c286: T = c172 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                let c287: T = c285 * c286;
-                let c288: T = c227 + c287;
-                let c289: T = c172 * c286;
-                let c290: T = c229 + c289;
-                let c291: T = c176 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                let c292: T = c285 * c291;
-                let c293: T = c232 + c292;
-                let c294: T = c172 * c291;
-                let c295: T = c234 + c294;
-                let c296: T = c176 * c291;
-                let c297: T = c236 + c296;
-                let c298: T = c180 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                let c299: T = c285 * c298;
-                let c300: T = c239 + c299;
-                let c301: T = c172 * c298;
-                let c302: T = c241 + c301;
-                let c303: T = c176 * c298;
-                let c304: T = c243 + c303;
-                let c305: T = c180 * c298;
-                let c306: T = c245 + c305;
-                let c307: T = c184 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                let c308: T = c285 * c307;
-                let c309: T = c248 + c308;
-                let c310: T = c172 * c307;
-                let c311: T = c250 + c310;
-                let c312: T = c176 * c307;
-                let c313: T = c252 + c312;
-                let c314: T = c180 * c307;
-                let c315: T = c254 + c314;
-                let c316: T = c184 * c307;
-                let c317: T = c256 + c316;
-                let c318: T = c188 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                let c319: T = c285 * c318;
-                let c320: T = c259 + c319;
-                let c321: T = c172 * c318;
-                let c322: T = c261 + c321;
-                let c323: T = c176 * c318;
-                let c324: T = c263 + c323;
-                let c325: T = c180 * c318;
-                let c326: T = c265 + c325;
-                let c327: T = c184 * c318;
-                let c328: T = c267 + c327;
-                let c329: T = c188 * c318;
-                let c330: T = c269 + c329;
-                let c331: T = c192 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                let c332: T = c285 * c331;
-                let c333: T = c272 + c332;
-                let c334: T = c172 * c331;
-                let c335: T = c274 + c334;
-                let c336: T = c176 * c331;
-                let c337: T = c276 + c336;
-                let c338: T = c180 * c331;
-                let c339: T = c278 + c338;
-                let c340: T = c184 * c331;
-                let c341: T = c280 + c340;
-                let c342: T = c188 * c331;
-                let c343: T = c282 + c342;
-                let c344: T = c192 * c331;
-                let c345: T = c284 + c344;
-                let c346: T = c140 * c148;
-                let c347: T = c141 * c172;
-                let c348: T = c346 + c347;
-                let c349: T = c140 * c152;
-                let c350: T = c141 * c176;
-                let c351: T = c349 + c350;
-                let c352: T = c140 * c156;
-                let c353: T = c141 * c180;
-                let c354: T = c352 + c353;
-                let c355: T = c140 * c160;
-                let c356: T = c141 * c184;
-                let c357: T = c355 + c356;
-                let c358: T = c140 * c164;
-                let c359: T = c141 * c188;
-                let c360: T = c358 + c359;
-                let c361: T = c140 * c168;
-                let c362: T = c141 * c192;
-                let c363: T = c361 + c362;
-                let c364: T = c141 * c148;
-                let c365: T = c142 * c172;
-                let c366: T = c364 + c365;
-                let c367: T = c141 * c152;
-                let c368: T = c142 * c176;
-                let c369: T = c367 + c368;
-                let c370: T = c141 * c156;
-                let c371: T = c142 * c180;
-                let c372: T = c370 + c371;
-                let c373: T = c141 * c160;
-                let c374: T = c142 * c184;
-                let c375: T = c373 + c374;
-                let c376: T = c141 * c164;
-                let c377: T = c142 * c188;
-                let c378: T = c376 + c377;
-                let c379: T = c141 * c168;
-                let c380: T = c142 * c192;
-                let c381: T = c379 + c380;
-                let c382: T = c143 * c148;
-                let c383: T = c288 + c382;
-                let c384: T = c144 * c172;
-                let c385: T = c383 + c384;
-                let c386: T = c148 * c348;
-                let c387: T = c290 + c386;
-                let c388: T = c172 * c366;
-                let c389: T = c387 + c388;
-                let c390: T = c143 * c152;
-                let c391: T = c293 + c390;
-                let c392: T = c144 * c176;
-                let c393: T = c391 + c392;
-                let c394: T = c152 * c348;
-                let c395: T = c295 + c394;
-                let c396: T = c176 * c366;
-                let c397: T = c395 + c396;
-                let c398: T = c152 * c351;
-                let c399: T = c297 + c398;
-                let c400: T = c176 * c369;
-                let c401: T = c399 + c400;
-                let c402: T = c143 * c156;
-                let c403: T = c300 + c402;
-                let c404: T = c144 * c180;
-                let c405: T = c403 + c404;
-                let c406: T = c156 * c348;
-                let c407: T = c302 + c406;
-                let c408: T = c180 * c366;
-                let c409: T = c407 + c408;
-                let c410: T = c156 * c351;
-                let c411: T = c304 + c410;
-                let c412: T = c180 * c369;
-                let c413: T = c411 + c412;
-                let c414: T = c156 * c354;
-                let c415: T = c306 + c414;
-                let c416: T = c180 * c372;
-                let c417: T = c415 + c416;
-                let c418: T = c143 * c160;
-                let c419: T = c309 + c418;
-                let c420: T = c144 * c184;
-                let c421: T = c419 + c420;
-                let c422: T = c160 * c348;
-                let c423: T = c311 + c422;
-                let c424: T = c184 * c366;
-                let c425: T = c423 + c424;
-                let c426: T = c160 * c351;
-                let c427: T = c313 + c426;
-                let c428: T = c184 * c369;
-                let c429: T = c427 + c428;
-                let c430: T = c160 * c354;
-                let c431: T = c315 + c430;
-                let c432: T = c184 * c372;
-                let c433: T = c431 + c432;
-                let c434: T = c160 * c357;
-                let c435: T = c317 + c434;
-                let c436: T = c184 * c375;
-                let c437: T = c435 + c436;
-                let c438: T = c143 * c164;
-                let c439: T = c320 + c438;
-                let c440: T = c144 * c188;
-                let c441: T = c439 + c440;
-                let c442: T = c164 * c348;
-                let c443: T = c322 + c442;
-                let c444: T = c188 * c366;
-                let c445: T = c443 + c444;
-                let c446: T = c164 * c351;
-                let c447: T = c324 + c446;
-                let c448: T = c188 * c369;
-                let c449: T = c447 + c448;
-                let c450: T = c164 * c354;
-                let c451: T = c326 + c450;
-                let c452: T = c188 * c372;
-                let c453: T = c451 + c452;
-                let c454: T = c164 * c357;
-                let c455: T = c328 + c454;
-                let c456: T = c188 * c375;
-                let c457: T = c455 + c456;
-                let c458: T = c164 * c360;
-                let c459: T = c330 + c458;
-                let c460: T = c188 * c378;
-                let c461: T = c459 + c460;
-                let c462: T = c143 * c168;
-                let c463: T = c333 + c462;
-                let c464: T = c144 * c192;
-                let c465: T = c463 + c464;
-                let c466: T = c168 * c348;
-                let c467: T = c335 + c466;
-                let c468: T = c192 * c366;
-                let c469: T = c467 + c468;
-                let c470: T = c168 * c351;
-                let c471: T = c337 + c470;
-                let c472: T = c192 * c369;
-                let c473: T = c471 + c472;
-                let c474: T = c168 * c354;
-                let c475: T = c339 + c474;
-                let c476: T = c192 * c372;
-                let c477: T = c475 + c476;
-                let c478: T = c168 * c357;
-                let c479: T = c341 + c478;
-                let c480: T = c192 * c375;
-                let c481: T = c479 + c480;
-                let c482: T = c168 * c360;
-                let c483: T = c343 + c482;
-                let c484: T = c192 * c378;
-                let c485: T = c483 + c484;
-                let c486: T = c168 * c363;
-                let c487: T = c345 + c486;
-                let c488: T = c192 * c381;
-                let c489: T = c487 + c488;
-                let c490: T = c19 * c130;
-                let c491: T = c115 * c131;
-                let c492: T = c490 + c491;
-                let c493: T = c20 * c130;
-                let c494: T = c115 * c132;
-                let c495: T = c493 + c494;
-                let c496: T = c21 * c130;
-                let c497: T = c116 * c131;
-                let c498: T = c496 + c497;
-                let c499: T = c22 * c130;
-                let c500: T = c116 * c132;
-                let c501: T = c499 + c500;
-                let c502: T = c23 * c130;
-                let c503: T = c117 * c131;
-                let c504: T = c502 + c503;
-                let c505: T = c24 * c130;
-                let c506: T = c117 * c132;
-                let c507: T = c505 + c506;
+                let c119: T = self.jac[k][0];
+                let c120: T = self.jac[k][1];
+                let c121: T = self.jac[k][2];
+                let c122: T = self.jac[k][3];
+                let c123: T = self.jac[k][4];
+                let c124: T = self.jac[k][5];
+                let c130: T = self.jac[k][6];
+                let c131: T = self.jac[k][7];
+                let c132: T = self.jac[k][8];
+                let c133: T = self.jac[k][9];
+                let c134: T = self.jac[k][10];
+                let c135: T = self.jac[k][11];
+                let c136: T = self.jac[k][12];
+                let c137: T = self.jac[k][13];
+                let c138: T = self.jac[k][14];
+                let c139: T = self.jac[k][15];
+                let c140: T = self.pen0_h[k][0];
+                let c141: T = self.pen0_h[k][1];
+                let c142: T = self.pen0_h[k][2];
+                let c143: T = self.pen0_g[k][0];
+                let c144: T = self.pen0_g[k][1];
+                let c148: T = self.sens[0][0] + c19 * c119 + c115 * c121;
+                let c152: T = self.sens[0][1] + c20 * c119 + c115 * c122;
+                let c156: T = self.sens[0][2] + c21 * c119 + c116 * c121;
+                let c160: T = self.sens[0][3] + c22 * c119 + c116 * c122;
+                let c164: T = self.sens[0][4] + c23 * c119 + c117 * c121;
+                let c168: T = self.sens[0][5] + c24 * c119 + c117 * c122;
+                let c172: T = self.sens[1][0] + c19 * c120 + c115 * c123;
+                let c176: T = self.sens[1][1] + c20 * c120 + c115 * c124;
+                let c180: T = self.sens[1][2] + c21 * c120 + c116 * c123;
+                let c184: T = self.sens[1][3] + c22 * c120 + c116 * c124;
+                let c188: T = self.sens[1][4] + c23 * c120 + c117 * c123;
+                let c192: T = self.sens[1][5] + c24 * c120 + c117 * c124;
+                let c194: T = c20 + c115 * T::constant(0.1);
+                let c196: T = c22 + c116 * T::constant(0.1);
+                let c198: T = c24 + c117 * T::constant(0.1);
+                let c223: T = self.obs[k][0] - reference.track[k][0];
+                let c225: T = c148 * T::constant(10.0);
+                let c230: T = c152 * T::constant(10.0);
+                let c237: T = c156 * T::constant(10.0);
+                let c246: T = c160 * T::constant(10.0);
+                let c257: T = c164 * T::constant(10.0);
+                let c270: T = c168 * T::constant(10.0);
+                let c285: T = self.obs[k][1] - reference.track[k][1];
+                let c286: T = c172 * T::constant(10.0);
+                let c291: T = c176 * T::constant(10.0);
+                let c298: T = c180 * T::constant(10.0);
+                let c307: T = c184 * T::constant(10.0);
+                let c318: T = c188 * T::constant(10.0);
+                let c331: T = c192 * T::constant(10.0);
+                let c348: T = c140 * c148 + c141 * c172;
+                let c351: T = c140 * c152 + c141 * c176;
+                let c354: T = c140 * c156 + c141 * c180;
+                let c357: T = c140 * c160 + c141 * c184;
+                let c360: T = c140 * c164 + c141 * c188;
+                let c366: T = c141 * c148 + c142 * c172;
+                let c369: T = c141 * c152 + c142 * c176;
+                let c372: T = c141 * c156 + c142 * c180;
+                let c375: T = c141 * c160 + c142 * c184;
+                let c378: T = c141 * c164 + c142 * c188;
+                let c385: T = self.gsum[0] + c223 * c225 + c285 * c286 + c143 * c148
+                    + c144 * c172;
+                let c393: T = self.gsum[1] + c223 * c230 + c285 * c291 + c143 * c152
+                    + c144 * c176;
+                let c405: T = self.gsum[2] + c223 * c237 + c285 * c298 + c143 * c156
+                    + c144 * c180;
+                let c421: T = self.gsum[3] + c223 * c246 + c285 * c307 + c143 * c160
+                    + c144 * c184;
+                let c441: T = self.gsum[4] + c223 * c257 + c285 * c318 + c143 * c164
+                    + c144 * c188;
+                let c465: T = self.gsum[5] + c223 * c270 + c285 * c331 + c143 * c168
+                    + c144 * c192;
+                let c492: T = c19 * c130 + c115 * c131;
+                let c495: T = c20 * c130 + c115 * c132;
+                let c498: T = c21 * c130 + c116 * c131;
+                let c501: T = c22 * c130 + c116 * c132;
+                let c504: T = c23 * c130 + c117 * c131;
                 let c508: T = c19 * c131;
-                let c509: T = c20 * c131;
                 let c510: T = c115 * c133;
-                let c511: T = c509 + c510;
+                let c511: T = c20 * c131 + c510;
                 let c512: T = c21 * c131;
-                let c513: T = c22 * c131;
                 let c514: T = c116 * c133;
-                let c515: T = c513 + c514;
-                let c516: T = c23 * c131;
-                let c518: T = c117 * c133;
-                let c520: T = c19 * c132;
-                let c521: T = c510 + c520;
-                let c522: T = c20 * c132;
-                let c523: T = c115 * c134;
-                let c524: T = c522 + c523;
-                let c525: T = c21 * c132;
-                let c526: T = c514 + c525;
-                let c527: T = c22 * c132;
-                let c528: T = c116 * c134;
-                let c529: T = c527 + c528;
-                let c530: T = c23 * c132;
-                let c531: T = c518 + c530;
-                let c532: T = c24 * c132;
-                let c533: T = c117 * c134;
-                let c534: T = c532 + c533;
-                let c535: T = c94 * c119;
-                let c536: T = c52 + c535;
-                let c537: T = c19 * c492;
-                let c538: T = c536 + c537;
-                let c539: T = c115 * c508;
-                let c540: T = c538 + c539;
-                let c541: T = c95 * c119;
-                let c542: T = c53 + c541;
-                let c543: T = c20 * c492;
-                let c544: T = c542 + c543;
-                let c545: T = c115 * c521;
-                let c546: T = c544 + c545;
-                let c547: T = c96 * c119;
-                let c548: T = c54 + c547;
-                let c549: T = c20 * c495;
-                let c550: T = c548 + c549;
-                let c551: T = c115 * c524;
-                let c552: T = c550 + c551;
-                let c553: T = c97 * c119;
-                let c554: T = c55 + c553;
-                let c555: T = c21 * c492;
-                let c556: T = c554 + c555;
-                let c557: T = c116 * c508;
-                let c558: T = c556 + c557;
-                let c559: T = c98 * c119;
-                let c560: T = c56 + c559;
-                let c561: T = c21 * c495;
-                let c562: T = c560 + c561;
-                let c563: T = c116 * c511;
-                let c564: T = c562 + c563;
-                let c565: T = c99 * c119;
-                let c566: T = c57 + c565;
-                let c567: T = c21 * c498;
-                let c568: T = c566 + c567;
-                let c569: T = c116 * c512;
-                let c570: T = c568 + c569;
-                let c571: T = c100 * c119;
-                let c572: T = c58 + c571;
-                let c573: T = c22 * c492;
-                let c574: T = c572 + c573;
-                let c575: T = c116 * c521;
-                let c576: T = c574 + c575;
-                let c577: T = c101 * c119;
-                let c578: T = c59 + c577;
-                let c579: T = c22 * c495;
-                let c580: T = c578 + c579;
-                let c581: T = c116 * c524;
-                let c582: T = c580 + c581;
-                let c583: T = c102 * c119;
-                let c584: T = c60 + c583;
-                let c585: T = c22 * c498;
-                let c586: T = c584 + c585;
-                let c587: T = c116 * c526;
-                let c588: T = c586 + c587;
-                let c589: T = c103 * c119;
-                let c590: T = c61 + c589;
-                let c591: T = c22 * c501;
-                let c592: T = c590 + c591;
-                let c593: T = c116 * c529;
-                let c594: T = c592 + c593;
-                let c595: T = c104 * c119;
-                let c596: T = c62 + c595;
-                let c597: T = c23 * c492;
-                let c598: T = c596 + c597;
-                let c599: T = c117 * c508;
-                let c600: T = c598 + c599;
-                let c601: T = c105 * c119;
-                let c602: T = c63 + c601;
-                let c603: T = c23 * c495;
-                let c604: T = c602 + c603;
-                let c605: T = c117 * c511;
-                let c606: T = c604 + c605;
-                let c607: T = c106 * c119;
-                let c608: T = c64 + c607;
-                let c609: T = c23 * c498;
-                let c610: T = c608 + c609;
-                let c611: T = c117 * c512;
-                let c612: T = c610 + c611;
-                let c613: T = c107 * c119;
-                let c614: T = c65 + c613;
-                let c615: T = c23 * c501;
-                let c616: T = c614 + c615;
-                let c617: T = c117 * c515;
-                let c618: T = c616 + c617;
-                let c619: T = c108 * c119;
-                let c620: T = c66 + c619;
-                let c621: T = c23 * c504;
-                let c622: T = c620 + c621;
-                let c623: T = c117 * c516;
-                let c624: T = c622 + c623;
-                let c625: T = c109 * c119;
-                let c626: T = c67 + c625;
-                let c627: T = c24 * c492;
-                let c628: T = c626 + c627;
-                let c629: T = c117 * c521;
-                let c630: T = c628 + c629;
-                let c631: T = c110 * c119;
-                let c632: T = c68 + c631;
-                let c633: T = c24 * c495;
-                let c634: T = c632 + c633;
-                let c635: T = c117 * c524;
-                let c636: T = c634 + c635;
-                let c637: T = c111 * c119;
-                let c638: T = c69 + c637;
-                let c639: T = c24 * c498;
-                let c640: T = c638 + c639;
-                let c641: T = c117 * c526;
-                let c642: T = c640 + c641;
-                let c643: T = c112 * c119;
-                let c644: T = c70 + c643;
-                let c645: T = c24 * c501;
-                let c646: T = c644 + c645;
-                let c647: T = c117 * c529;
-                let c648: T = c646 + c647;
-                let c649: T = c113 * c119;
-                let c650: T = c71 + c649;
-                let c651: T = c24 * c504;
-                let c652: T = c650 + c651;
-                let c653: T = c117 * c531;
-                let c654: T = c652 + c653;
-                let c655: T = c114 * c119;
-                let c656: T = c72 + c655;
-                let c657: T = c24 * c507;
-                let c658: T = c656 + c657;
-                let c659: T = c117 * c534;
-                let c660: T = c658 + c659;
-                let c661: T = c19 * c135;
-                let c662: T = c115 * c136;
-                let c663: T = c661 + c662;
-                let c664: T = c20 * c135;
-                let c665: T = c115 * c137;
-                let c666: T = c664 + c665;
-                let c667: T = c21 * c135;
-                let c668: T = c116 * c136;
-                let c669: T = c667 + c668;
-                let c670: T = c22 * c135;
-                let c671: T = c116 * c137;
-                let c672: T = c670 + c671;
-                let c673: T = c23 * c135;
-                let c674: T = c117 * c136;
-                let c675: T = c673 + c674;
-                let c676: T = c24 * c135;
-                let c677: T = c117 * c137;
-                let c678: T = c676 + c677;
+                let c521: T = c510 + c19 * c132;
+                let c524: T = c20 * c132 + c115 * c134;
+                let c526: T = c514 + c21 * c132;
+                let c529: T = c22 * c132 + c116 * c134;
+                let c540: T = self.curv[0][0] + c94 * c119 + c19 * c492 + c115 * c508;
+                let c546: T = self.curv[0][1] + c95 * c119 + c20 * c492 + c115 * c521;
+                let c552: T = self.curv[0][2] + c96 * c119 + c20 * c495 + c115 * c524;
+                let c558: T = self.curv[0][3] + c97 * c119 + c21 * c492 + c116 * c508;
+                let c564: T = self.curv[0][4] + c98 * c119 + c21 * c495 + c116 * c511;
+                let c570: T = self.curv[0][5] + c99 * c119 + c21 * c498 + c116 * c512;
+                let c576: T = self.curv[0][6] + c100 * c119 + c22 * c492 + c116 * c521;
+                let c582: T = self.curv[0][7] + c101 * c119 + c22 * c495 + c116 * c524;
+                let c588: T = self.curv[0][8] + c102 * c119 + c22 * c498 + c116 * c526;
+                let c594: T = self.curv[0][9] + c103 * c119 + c22 * c501 + c116 * c529;
+                let c600: T = self.curv[0][10] + c104 * c119 + c23 * c492 + c117 * c508;
+                let c606: T = self.curv[0][11] + c105 * c119 + c23 * c495 + c117 * c511;
+                let c612: T = self.curv[0][12] + c106 * c119 + c23 * c498 + c117 * c512;
+                let c618: T = self.curv[0][13] + c107 * c119 + c23 * c501
+                    + c117 * (c22 * c131 + c514);
+                let c624: T = self.curv[0][14] + c108 * c119 + c23 * c504
+                    + c117 * (c23 * c131);
+                let c630: T = self.curv[0][15] + c109 * c119 + c24 * c492 + c117 * c521;
+                let c636: T = self.curv[0][16] + c110 * c119 + c24 * c495 + c117 * c524;
+                let c642: T = self.curv[0][17] + c111 * c119 + c24 * c498 + c117 * c526;
+                let c648: T = self.curv[0][18] + c112 * c119 + c24 * c501 + c117 * c529;
+                let c654: T = self.curv[0][19] + c113 * c119 + c24 * c504
+                    + c117 * (c117 * c133 + c23 * c132);
+                let c660: T = self.curv[0][20] + c114 * c119
+                    + c24 * (c24 * c130 + c117 * c132)
+                    + c117 * (c24 * c132 + c117 * c134);
+                let c663: T = c19 * c135 + c115 * c136;
+                let c666: T = c20 * c135 + c115 * c137;
+                let c669: T = c21 * c135 + c116 * c136;
+                let c672: T = c22 * c135 + c116 * c137;
+                let c675: T = c23 * c135 + c117 * c136;
                 let c679: T = c19 * c136;
-                let c680: T = c20 * c136;
                 let c681: T = c115 * c138;
-                let c682: T = c680 + c681;
+                let c682: T = c20 * c136 + c681;
                 let c683: T = c21 * c136;
-                let c684: T = c22 * c136;
                 let c685: T = c116 * c138;
-                let c686: T = c684 + c685;
-                let c687: T = c23 * c136;
-                let c689: T = c117 * c138;
-                let c691: T = c19 * c137;
-                let c692: T = c681 + c691;
-                let c693: T = c20 * c137;
-                let c694: T = c115 * c139;
-                let c695: T = c693 + c694;
-                let c696: T = c21 * c137;
-                let c697: T = c685 + c696;
-                let c698: T = c22 * c137;
-                let c699: T = c116 * c139;
-                let c700: T = c698 + c699;
-                let c701: T = c23 * c137;
-                let c702: T = c689 + c701;
-                let c703: T = c24 * c137;
-                let c704: T = c117 * c139;
-                let c705: T = c703 + c704;
-                let c706: T = c94 * c120;
-                let c707: T = c73 + c706;
-                let c708: T = c19 * c663;
-                let c709: T = c707 + c708;
-                let c710: T = c115 * c679;
-                let c711: T = c709 + c710;
-                let c712: T = c95 * c120;
-                let c713: T = c74 + c712;
-                let c714: T = c20 * c663;
-                let c715: T = c713 + c714;
-                let c716: T = c115 * c692;
-                let c717: T = c715 + c716;
-                let c718: T = c96 * c120;
-                let c719: T = c75 + c718;
-                let c720: T = c20 * c666;
-                let c721: T = c719 + c720;
-                let c722: T = c115 * c695;
-                let c723: T = c721 + c722;
-                let c724: T = c97 * c120;
-                let c725: T = c76 + c724;
-                let c726: T = c21 * c663;
-                let c727: T = c725 + c726;
-                let c728: T = c116 * c679;
-                let c729: T = c727 + c728;
-                let c730: T = c98 * c120;
-                let c731: T = c77 + c730;
-                let c732: T = c21 * c666;
-                let c733: T = c731 + c732;
-                let c734: T = c116 * c682;
-                let c735: T = c733 + c734;
-                let c736: T = c99 * c120;
-                let c737: T = c78 + c736;
-                let c738: T = c21 * c669;
-                let c739: T = c737 + c738;
-                let c740: T = c116 * c683;
-                let c741: T = c739 + c740;
-                let c742: T = c100 * c120;
-                let c743: T = c79 + c742;
-                let c744: T = c22 * c663;
-                let c745: T = c743 + c744;
-                let c746: T = c116 * c692;
-                let c747: T = c745 + c746;
-                let c748: T = c101 * c120;
-                let c749: T = c80 + c748;
-                let c750: T = c22 * c666;
-                let c751: T = c749 + c750;
-                let c752: T = c116 * c695;
-                let c753: T = c751 + c752;
-                let c754: T = c102 * c120;
-                let c755: T = c81 + c754;
-                let c756: T = c22 * c669;
-                let c757: T = c755 + c756;
-                let c758: T = c116 * c697;
-                let c759: T = c757 + c758;
-                let c760: T = c103 * c120;
-                let c761: T = c82 + c760;
-                let c762: T = c22 * c672;
-                let c763: T = c761 + c762;
-                let c764: T = c116 * c700;
-                let c765: T = c763 + c764;
-                let c766: T = c104 * c120;
-                let c767: T = c83 + c766;
-                let c768: T = c23 * c663;
-                let c769: T = c767 + c768;
-                let c770: T = c117 * c679;
-                let c771: T = c769 + c770;
-                let c772: T = c105 * c120;
-                let c773: T = c84 + c772;
-                let c774: T = c23 * c666;
-                let c775: T = c773 + c774;
-                let c776: T = c117 * c682;
-                let c777: T = c775 + c776;
-                let c778: T = c106 * c120;
-                let c779: T = c85 + c778;
-                let c780: T = c23 * c669;
-                let c781: T = c779 + c780;
-                let c782: T = c117 * c683;
-                let c783: T = c781 + c782;
-                let c784: T = c107 * c120;
-                let c785: T = c86 + c784;
-                let c786: T = c23 * c672;
-                let c787: T = c785 + c786;
-                let c788: T = c117 * c686;
-                let c789: T = c787 + c788;
-                let c790: T = c108 * c120;
-                let c791: T = c87 + c790;
-                let c792: T = c23 * c675;
-                let c793: T = c791 + c792;
-                let c794: T = c117 * c687;
-                let c795: T = c793 + c794;
-                let c796: T = c109 * c120;
-                let c797: T = c88 + c796;
-                let c798: T = c24 * c663;
-                let c799: T = c797 + c798;
-                let c800: T = c117 * c692;
-                let c801: T = c799 + c800;
-                let c802: T = c110 * c120;
-                let c803: T = c89 + c802;
-                let c804: T = c24 * c666;
-                let c805: T = c803 + c804;
-                let c806: T = c117 * c695;
-                let c807: T = c805 + c806;
-                let c808: T = c111 * c120;
-                let c809: T = c90 + c808;
-                let c810: T = c24 * c669;
-                let c811: T = c809 + c810;
-                let c812: T = c117 * c697;
-                let c813: T = c811 + c812;
-                let c814: T = c112 * c120;
-                let c815: T = c91 + c814;
-                let c816: T = c24 * c672;
-                let c817: T = c815 + c816;
-                let c818: T = c117 * c700;
-                let c819: T = c817 + c818;
-                let c820: T = c113 * c120;
-                let c821: T = c92 + c820;
-                let c822: T = c24 * c675;
-                let c823: T = c821 + c822;
-                let c824: T = c117 * c702;
-                let c825: T = c823 + c824;
-                let c826: T = c114 * c120;
-                let c827: T = c93 + c826;
-                let c828: T = c24 * c678;
-                let c829: T = c827 + c828;
-                let c830: T = c117 * c705;
-                let c831: T = c829 + c830;
-                let c832: T = c223 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                let c833: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c285;
-                let c834: T = c143 + c832;
-                let c835: T = c144 + c833;
-                let c836: T = c540 * c834;
-                let c837: T = c711 * c835;
-                let c838: T = c836 + c837;
-                let c839: T = c546 * c834;
-                let c840: T = c717 * c835;
-                let c841: T = c839 + c840;
-                let c842: T = c552 * c834;
-                let c843: T = c723 * c835;
-                let c844: T = c842 + c843;
-                let c845: T = c558 * c834;
-                let c846: T = c729 * c835;
-                let c847: T = c845 + c846;
-                let c848: T = c564 * c834;
-                let c849: T = c735 * c835;
-                let c850: T = c848 + c849;
-                let c851: T = c570 * c834;
-                let c852: T = c741 * c835;
-                let c853: T = c851 + c852;
-                let c854: T = c576 * c834;
-                let c855: T = c747 * c835;
-                let c856: T = c854 + c855;
-                let c857: T = c582 * c834;
-                let c858: T = c753 * c835;
-                let c859: T = c857 + c858;
-                let c860: T = c588 * c834;
-                let c861: T = c759 * c835;
-                let c862: T = c860 + c861;
-                let c863: T = c594 * c834;
-                let c864: T = c765 * c835;
-                let c865: T = c863 + c864;
-                let c866: T = c600 * c834;
-                let c867: T = c771 * c835;
-                let c868: T = c866 + c867;
-                let c869: T = c606 * c834;
-                let c870: T = c777 * c835;
-                let c871: T = c869 + c870;
-                let c872: T = c612 * c834;
-                let c873: T = c783 * c835;
-                let c874: T = c872 + c873;
-                let c875: T = c618 * c834;
-                let c876: T = c789 * c835;
-                let c877: T = c875 + c876;
-                let c878: T = c624 * c834;
-                let c879: T = c795 * c835;
-                let c880: T = c878 + c879;
-                let c881: T = c630 * c834;
-                let c882: T = c801 * c835;
-                let c883: T = c881 + c882;
-                let c884: T = c636 * c834;
-                let c885: T = c807 * c835;
-                let c886: T = c884 + c885;
-                let c887: T = c642 * c834;
-                let c888: T = c813 * c835;
-                let c889: T = c887 + c888;
-                let c890: T = c648 * c834;
-                let c891: T = c819 * c835;
-                let c892: T = c890 + c891;
-                let c893: T = c654 * c834;
-                let c894: T = c825 * c835;
-                let c895: T = c893 + c894;
-                let c896: T = c660 * c834;
-                let c897: T = c831 * c835;
-                let c898: T = c896 + c897;
-                let c899: T = c389 + c838;
-                let c900: T = c397 + c841;
-                let c901: T = c401 + c844;
-                let c902: T = c409 + c847;
-                let c903: T = c413 + c850;
-                let c904: T = c417 + c853;
-                let c905: T = c425 + c856;
-                let c906: T = c429 + c859;
-                let c907: T = c433 + c862;
-                let c908: T = c437 + c865;
-                let c909: T = c445 + c868;
-                let c910: T = c449 + c871;
-                let c911: T = c453 + c874;
-                let c912: T = c457 + c877;
-                let c913: T = c461 + c880;
-                let c914: T = c469 + c883;
-                let c915: T = c473 + c886;
-                let c916: T = c477 + c889;
-                let c917: T = c481 + c892;
-                let c918: T = c485 + c895;
-                let c919: T = c489 + c898;
+                let c692: T = c681 + c19 * c137;
+                let c695: T = c20 * c137 + c115 * c139;
+                let c697: T = c685 + c21 * c137;
+                let c700: T = c22 * c137 + c116 * c139;
+                let c711: T = self.curv[1][0] + c94 * c120 + c19 * c663 + c115 * c679;
+                let c717: T = self.curv[1][1] + c95 * c120 + c20 * c663 + c115 * c692;
+                let c723: T = self.curv[1][2] + c96 * c120 + c20 * c666 + c115 * c695;
+                let c729: T = self.curv[1][3] + c97 * c120 + c21 * c663 + c116 * c679;
+                let c735: T = self.curv[1][4] + c98 * c120 + c21 * c666 + c116 * c682;
+                let c741: T = self.curv[1][5] + c99 * c120 + c21 * c669 + c116 * c683;
+                let c747: T = self.curv[1][6] + c100 * c120 + c22 * c663 + c116 * c692;
+                let c753: T = self.curv[1][7] + c101 * c120 + c22 * c666 + c116 * c695;
+                let c759: T = self.curv[1][8] + c102 * c120 + c22 * c669 + c116 * c697;
+                let c765: T = self.curv[1][9] + c103 * c120 + c22 * c672 + c116 * c700;
+                let c771: T = self.curv[1][10] + c104 * c120 + c23 * c663 + c117 * c679;
+                let c777: T = self.curv[1][11] + c105 * c120 + c23 * c666 + c117 * c682;
+                let c783: T = self.curv[1][12] + c106 * c120 + c23 * c669 + c117 * c683;
+                let c789: T = self.curv[1][13] + c107 * c120 + c23 * c672
+                    + c117 * (c22 * c136 + c685);
+                let c795: T = self.curv[1][14] + c108 * c120 + c23 * c675
+                    + c117 * (c23 * c136);
+                let c801: T = self.curv[1][15] + c109 * c120 + c24 * c663 + c117 * c692;
+                let c807: T = self.curv[1][16] + c110 * c120 + c24 * c666 + c117 * c695;
+                let c813: T = self.curv[1][17] + c111 * c120 + c24 * c669 + c117 * c697;
+                let c819: T = self.curv[1][18] + c112 * c120 + c24 * c672 + c117 * c700;
+                let c825: T = self.curv[1][19] + c113 * c120 + c24 * c675
+                    + c117 * (c117 * c138 + c23 * c137);
+                let c831: T = self.curv[1][20] + c114 * c120
+                    + c24 * (c24 * c135 + c117 * c137)
+                    + c117 * (c24 * c137 + c117 * c139);
+                let c834: T = c143 + c223 * T::constant(10.0);
+                let c835: T = c144 + T::constant(10.0) * c285;
+                let c899: T = self.hsum[0][0] + c148 * c225 + c172 * c286 + c148 * c348
+                    + c172 * c366 + (c540 * c834 + c711 * c835);
+                let c900: T = self.hsum[1][0] + c148 * c230 + c172 * c291 + c152 * c348
+                    + c176 * c366 + (c546 * c834 + c717 * c835);
+                let c901: T = self.hsum[1][1] + c152 * c230 + c176 * c291 + c152 * c351
+                    + c176 * c369 + (c552 * c834 + c723 * c835);
+                let c902: T = self.hsum[2][0] + c148 * c237 + c172 * c298 + c156 * c348
+                    + c180 * c366 + (c558 * c834 + c729 * c835);
+                let c903: T = self.hsum[2][1] + c152 * c237 + c176 * c298 + c156 * c351
+                    + c180 * c369 + (c564 * c834 + c735 * c835);
+                let c904: T = self.hsum[2][2] + c156 * c237 + c180 * c298 + c156 * c354
+                    + c180 * c372 + (c570 * c834 + c741 * c835);
+                let c905: T = self.hsum[3][0] + c148 * c246 + c172 * c307 + c160 * c348
+                    + c184 * c366 + (c576 * c834 + c747 * c835);
+                let c906: T = self.hsum[3][1] + c152 * c246 + c176 * c307 + c160 * c351
+                    + c184 * c369 + (c582 * c834 + c753 * c835);
+                let c907: T = self.hsum[3][2] + c156 * c246 + c180 * c307 + c160 * c354
+                    + c184 * c372 + (c588 * c834 + c759 * c835);
+                let c908: T = self.hsum[3][3] + c160 * c246 + c184 * c307 + c160 * c357
+                    + c184 * c375 + (c594 * c834 + c765 * c835);
+                let c909: T = self.hsum[4][0] + c148 * c257 + c172 * c318 + c164 * c348
+                    + c188 * c366 + (c600 * c834 + c771 * c835);
+                let c910: T = self.hsum[4][1] + c152 * c257 + c176 * c318 + c164 * c351
+                    + c188 * c369 + (c606 * c834 + c777 * c835);
+                let c911: T = self.hsum[4][2] + c156 * c257 + c180 * c318 + c164 * c354
+                    + c188 * c372 + (c612 * c834 + c783 * c835);
+                let c912: T = self.hsum[4][3] + c160 * c257 + c184 * c318 + c164 * c357
+                    + c188 * c375 + (c618 * c834 + c789 * c835);
+                let c913: T = self.hsum[4][4] + c164 * c257 + c188 * c318 + c164 * c360
+                    + c188 * c378 + (c624 * c834 + c795 * c835);
+                let c914: T = self.hsum[5][0] + c148 * c270 + c172 * c331 + c168 * c348
+                    + c192 * c366 + (c630 * c834 + c801 * c835);
+                let c915: T = self.hsum[5][1] + c152 * c270 + c176 * c331 + c168 * c351
+                    + c192 * c369 + (c636 * c834 + c807 * c835);
+                let c916: T = self.hsum[5][2] + c156 * c270 + c180 * c331 + c168 * c354
+                    + c192 * c372 + (c642 * c834 + c813 * c835);
+                let c917: T = self.hsum[5][3] + c160 * c270 + c184 * c331 + c168 * c357
+                    + c192 * c375 + (c648 * c834 + c819 * c835);
+                let c918: T = self.hsum[5][4] + c164 * c270 + c188 * c331 + c168 * c360
+                    + c192 * c378 + (c654 * c834 + c825 * c835);
+                let c919: T = self.hsum[5][5] + c168 * c270 + c192 * c331
+                    + c168 * (c140 * c168 + c141 * c192)
+                    + c192 * (c141 * c168 + c142 * c192) + (c660 * c834 + c831 * c835);
                 self.sens[0usize][0usize] = c148;
                 self.sens[0usize][1usize] = c152;
                 self.sens[0usize][2usize] = c156;
@@ -7512,900 +3347,280 @@ for ObstacleUnicycleExactKernels<T> {
             let k: usize = 14usize;
             {
                 {
-                    let c7: T = self.sens[0usize][0usize];
-                    let c8: T = self.sens[0usize][1usize];
-                    let c9: T = self.sens[0usize][2usize];
-                    let c10: T = self.sens[0usize][3usize];
-                    let c11: T = self.sens[0usize][4usize];
-                    let c12: T = self.sens[0usize][5usize];
-                    let c13: T = self.sens[1usize][0usize];
-                    let c14: T = self.sens[1usize][1usize];
-                    let c15: T = self.sens[1usize][2usize];
-                    let c16: T = self.sens[1usize][3usize];
-                    let c17: T = self.sens[1usize][4usize];
-                    let c18: T = self.sens[1usize][5usize];
-                    let c19: T = self.sens[2usize][0usize];
-                    let c20: T = self.sens[2usize][1usize];
-                    let c21: T = self.sens[2usize][2usize];
-                    let c22: T = self.sens[2usize][3usize];
-                    let c23: T = self.sens[2usize][4usize];
-                    let c24: T = self.sens[2usize][5usize];
-                    let c25: T = self.hsum[0usize][0usize];
-                    let c26: T = self.hsum[1usize][0usize];
-                    let c27: T = self.hsum[1usize][1usize];
-                    let c28: T = self.hsum[2usize][0usize];
-                    let c29: T = self.hsum[2usize][1usize];
-                    let c30: T = self.hsum[2usize][2usize];
-                    let c31: T = self.hsum[3usize][0usize];
-                    let c32: T = self.hsum[3usize][1usize];
-                    let c33: T = self.hsum[3usize][2usize];
-                    let c34: T = self.hsum[3usize][3usize];
-                    let c35: T = self.hsum[4usize][0usize];
-                    let c36: T = self.hsum[4usize][1usize];
-                    let c37: T = self.hsum[4usize][2usize];
-                    let c38: T = self.hsum[4usize][3usize];
-                    let c39: T = self.hsum[4usize][4usize];
-                    let c40: T = self.hsum[5usize][0usize];
-                    let c41: T = self.hsum[5usize][1usize];
-                    let c42: T = self.hsum[5usize][2usize];
-                    let c43: T = self.hsum[5usize][3usize];
-                    let c44: T = self.hsum[5usize][4usize];
-                    let c45: T = self.hsum[5usize][5usize];
-                    let c46: T = self.gsum[0usize];
-                    let c47: T = self.gsum[1usize];
-                    let c48: T = self.gsum[2usize];
-                    let c49: T = self.gsum[3usize];
-                    let c50: T = self.gsum[4usize];
-                    let c51: T = self.gsum[5usize];
-                    let c52: T = self.curv[0usize][0usize];
-                    let c53: T = self.curv[0usize][1usize];
-                    let c54: T = self.curv[0usize][2usize];
-                    let c55: T = self.curv[0usize][3usize];
-                    let c56: T = self.curv[0usize][4usize];
-                    let c57: T = self.curv[0usize][5usize];
-                    let c58: T = self.curv[0usize][6usize];
-                    let c59: T = self.curv[0usize][7usize];
-                    let c60: T = self.curv[0usize][8usize];
-                    let c61: T = self.curv[0usize][9usize];
-                    let c62: T = self.curv[0usize][10usize];
-                    let c63: T = self.curv[0usize][11usize];
-                    let c64: T = self.curv[0usize][12usize];
-                    let c65: T = self.curv[0usize][13usize];
-                    let c66: T = self.curv[0usize][14usize];
-                    let c67: T = self.curv[0usize][15usize];
-                    let c68: T = self.curv[0usize][16usize];
-                    let c69: T = self.curv[0usize][17usize];
-                    let c70: T = self.curv[0usize][18usize];
-                    let c71: T = self.curv[0usize][19usize];
-                    let c72: T = self.curv[0usize][20usize];
-                    let c73: T = self.curv[1usize][0usize];
-                    let c74: T = self.curv[1usize][1usize];
-                    let c75: T = self.curv[1usize][2usize];
-                    let c76: T = self.curv[1usize][3usize];
-                    let c77: T = self.curv[1usize][4usize];
-                    let c78: T = self.curv[1usize][5usize];
-                    let c79: T = self.curv[1usize][6usize];
-                    let c80: T = self.curv[1usize][7usize];
-                    let c81: T = self.curv[1usize][8usize];
-                    let c82: T = self.curv[1usize][9usize];
-                    let c83: T = self.curv[1usize][10usize];
-                    let c84: T = self.curv[1usize][11usize];
-                    let c85: T = self.curv[1usize][12usize];
-                    let c86: T = self.curv[1usize][13usize];
-                    let c87: T = self.curv[1usize][14usize];
-                    let c88: T = self.curv[1usize][15usize];
-                    let c89: T = self.curv[1usize][16usize];
-                    let c90: T = self.curv[1usize][17usize];
-                    let c91: T = self.curv[1usize][18usize];
-                    let c92: T = self.curv[1usize][19usize];
-                    let c93: T = self.curv[1usize][20usize];
-                    let c94: T = self.curv[2usize][0usize];
-                    let c95: T = self.curv[2usize][1usize];
-                    let c96: T = self.curv[2usize][2usize];
-                    let c97: T = self.curv[2usize][3usize];
-                    let c98: T = self.curv[2usize][4usize];
-                    let c99: T = self.curv[2usize][5usize];
-                    let c100: T = self.curv[2usize][6usize];
-                    let c101: T = self.curv[2usize][7usize];
-                    let c102: T = self.curv[2usize][8usize];
-                    let c103: T = self.curv[2usize][9usize];
-                    let c104: T = self.curv[2usize][10usize];
-                    let c105: T = self.curv[2usize][11usize];
-                    let c106: T = self.curv[2usize][12usize];
-                    let c107: T = self.curv[2usize][13usize];
-                    let c108: T = self.curv[2usize][14usize];
-                    let c109: T = self.curv[2usize][15usize];
-                    let c110: T = self.curv[2usize][16usize];
-                    let c111: T = self.curv[2usize][17usize];
-                    let c112: T = self.curv[2usize][18usize];
-                    let c113: T = self.curv[2usize][19usize];
-                    let c114: T = self.curv[2usize][20usize];
-                    let c115: T = if k.min(2usize) == 0usize {
+                    let c19: T = self.sens[2][0];
+                    let c20: T = self.sens[2][1];
+                    let c21: T = self.sens[2][2];
+                    let c22: T = self.sens[2][3];
+                    let c23: T = self.sens[2][4];
+                    let c24: T = self.sens[2][5];
+                    let c94: T = self.curv[2][0];
+                    let c95: T = self.curv[2][1];
+                    let c96: T = self.curv[2][2];
+                    let c97: T = self.curv[2][3];
+                    let c98: T = self.curv[2][4];
+                    let c99: T = self.curv[2][5];
+                    let c100: T = self.curv[2][6];
+                    let c101: T = self.curv[2][7];
+                    let c102: T = self.curv[2][8];
+                    let c103: T = self.curv[2][9];
+                    let c104: T = self.curv[2][10];
+                    let c105: T = self.curv[2][11];
+                    let c106: T = self.curv[2][12];
+                    let c107: T = self.curv[2][13];
+                    let c108: T = self.curv[2][14];
+                    let c109: T = self.curv[2][15];
+                    let c110: T = self.curv[2][16];
+                    let c111: T = self.curv[2][17];
+                    let c112: T = self.curv[2][18];
+                    let c113: T = self.curv[2][19];
+                    let c114: T = self.curv[2][20];
+                    let c115: T = if k.min(2) == 0 {
                         <T as ::mpc_runtime::Real>::ONE
                     } else {
                         <T as ::mpc_runtime::Real>::ZERO
                     };
-                    let c116: T = if k.min(2usize) == 1usize {
+                    let c116: T = if k.min(2) == 1 {
                         <T as ::mpc_runtime::Real>::ONE
                     } else {
                         <T as ::mpc_runtime::Real>::ZERO
                     };
-                    let c117: T = if k.min(2usize) == 2usize {
+                    let c117: T = if k.min(2) == 2 {
                         <T as ::mpc_runtime::Real>::ONE
                     } else {
                         <T as ::mpc_runtime::Real>::ZERO
                     };
-                    let c119: T = self.jac[k][0usize];
-                    let c120: T = self.jac[k][1usize];
-                    let c121: T = self.jac[k][2usize];
-                    let c122: T = self.jac[k][3usize];
-                    let c123: T = self.jac[k][4usize];
-                    let c124: T = self.jac[k][5usize];
-                    let c126: T = self.obs[k][0usize];
-                    let c127: T = self.obs[k][1usize];
-                    let c128: T = reference.track[k][0usize];
-                    let c129: T = reference.track[k][1usize];
-                    let c130: T = self.jac[k][6usize];
-                    let c131: T = self.jac[k][7usize];
-                    let c132: T = self.jac[k][8usize];
-                    let c133: T = self.jac[k][9usize];
-                    let c134: T = self.jac[k][10usize];
-                    let c135: T = self.jac[k][11usize];
-                    let c136: T = self.jac[k][12usize];
-                    let c137: T = self.jac[k][13usize];
-                    let c138: T = self.jac[k][14usize];
-                    let c139: T = self.jac[k][15usize];
-                    let c140: T = self.pen0_h[k][0usize];
-                    let c141: T = self.pen0_h[k][1usize];
-                    let c142: T = self.pen0_h[k][2usize];
-                    let c143: T = self.pen0_g[k][0usize];
-                    let c144: T = self.pen0_g[k][1usize];
-                    let c145: T = c19 * c119;
-                    let c146: T = c7 + c145;
-                    let c147: T = c115 * c121;
-                    let c148: T = c146 + c147;
-                    let c149: T = c20 * c119;
-                    let c150: T = c8 + c149;
-                    let c151: T = c115 * c122;
-                    let c152: T = c150 + c151;
-                    let c153: T = c21 * c119;
-                    let c154: T = c9 + c153;
-                    let c155: T = c116 * c121;
-                    let c156: T = c154 + c155;
-                    let c157: T = c22 * c119;
-                    let c158: T = c10 + c157;
-                    let c159: T = c116 * c122;
-                    let c160: T = c158 + c159;
-                    let c161: T = c23 * c119;
-                    let c162: T = c11 + c161;
-                    let c163: T = c117 * c121;
-                    let c164: T = c162 + c163;
-                    let c165: T = c24 * c119;
-                    let c166: T = c12 + c165;
-                    let c167: T = c117 * c122;
-                    let c168: T = c166 + c167;
-                    let c169: T = c19 * c120;
-                    let c170: T = c13 + c169;
-                    let c171: T = c115 * c123;
-                    let c172: T = c170 + c171;
-                    let c173: T = c20 * c120;
-                    let c174: T = c14 + c173;
-                    let c175: T = c115 * c124;
-                    let c176: T = c174 + c175;
-                    let c177: T = c21 * c120;
-                    let c178: T = c15 + c177;
-                    let c179: T = c116 * c123;
-                    let c180: T = c178 + c179;
-                    let c181: T = c22 * c120;
-                    let c182: T = c16 + c181;
-                    let c183: T = c116 * c124;
-                    let c184: T = c182 + c183;
-                    let c185: T = c23 * c120;
-                    let c186: T = c17 + c185;
-                    let c187: T = c117 * c123;
-                    let c188: T = c186 + c187;
-                    let c189: T = c24 * c120;
-                    let c190: T = c18 + c189;
-                    let c191: T = c117 * c124;
-                    let c192: T = c190 + c191;
-                    let c193: T = c115 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-                    let c194: T = c20 + c193;
-                    let c195: T = c116 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-                    let c196: T = c22 + c195;
-                    let c197: T = c117 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-                    let c198: T = c24 + c197;
-                    let c223: T = c126 - c128;
-                    let c225: T = c148 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                    let c226: T = c223 * c225;
-                    let c227: T = c46 + c226;
-                    let c228: T = c148 * c225;
-                    let c229: T = c25 + c228;
-                    let c230: T = c152 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                    let c231: T = c223 * c230;
-                    let c232: T = c47 + c231;
-                    let c233: T = c148 * c230;
-                    let c234: T = c26 + c233;
-                    let c235: T = c152 * c230;
-                    let c236: T = c27 + c235;
-                    let c237: T = c156 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                    let c238: T = c223 * c237;
-                    let c239: T = c48 + c238;
-                    let c240: T = c148 * c237;
-                    let c241: T = c28 + c240;
-                    let c242: T = c152 * c237;
-                    let c243: T = c29 + c242;
-                    let c244: T = c156 * c237;
-                    let c245: T = c30 + c244;
-                    let c246: T = c160 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                    let c247: T = c223 * c246;
-                    let c248: T = c49 + c247;
-                    let c249: T = c148 * c246;
-                    let c250: T = c31 + c249;
-                    let c251: T = c152 * c246;
-                    let c252: T = c32 + c251;
-                    let c253: T = c156 * c246;
-                    let c254: T = c33 + c253;
-                    let c255: T = c160 * c246;
-                    let c256: T = c34 + c255;
-                    let c257: T = c164 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                    let c258: T = c223 * c257;
-                    let c259: T = c50 + c258;
-                    let c260: T = c148 * c257;
-                    let c261: T = c35 + c260;
-                    let c262: T = c152 * c257;
-                    let c263: T = c36 + c262;
-                    let c264: T = c156 * c257;
-                    let c265: T = c37 + c264;
-                    let c266: T = c160 * c257;
-                    let c267: T = c38 + c266;
-                    let c268: T = c164 * c257;
-                    let c269: T = c39 + c268;
-                    let c270: T = c168 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                    let c271: T = c223 * c270;
-                    let c272: T = c51 + c271;
-                    let c273: T = c148 * c270;
-                    let c274: T = c40 + c273;
-                    let c275: T = c152 * c270;
-                    let c276: T = c41 + c275;
-                    let c277: T = c156 * c270;
-                    let c278: T = c42 + c277;
-                    let c279: T = c160 * c270;
-                    let c280: T = c43 + c279;
-                    let c281: T = c164 * c270;
-                    let c282: T = c44 + c281;
-                    let c283: T = c168 * c270;
-                    let c284: T = c45 + c283;
-                    let c285: T = c127 - c129;
-                    let c286: T = c172 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                    let c287: T = c285 * c286;
-                    let c288: T = c227 + c287;
-                    let c289: T = c172 * c286;
-                    let c290: T = c229 + c289;
-                    let c291: T = c176 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                    let c292: T = c285 * c291;
-                    let c293: T = c232 + c292;
-                    let c294: T = c172 * c291;
-                    let c295: T = c234 + c294;
-                    let c296: T = c176 * c291;
-                    let c297: T = c236 + c296;
-                    let c298: T = c180 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                    let c299: T = c285 * c298;
-                    let c300: T = c239 + c299;
-                    let c301: T = c172 * c298;
-                    let c302: T = c241 + c301;
-                    let c303: T = c176 * c298;
-                    let c304: T = c243 + c303;
-                    let c305: T = c180 * c298;
-                    let c306: T = c245 + c305;
-                    let c307: T = c184 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                    let c308: T = c285 * c307;
-                    let c309: T = c248 + c308;
-                    let c310: T = c172 * c307;
-                    let c311: T = c250 + c310;
-                    let c312: T = c176 * c307;
-                    let c313: T = c252 + c312;
-                    let c314: T = c180 * c307;
-                    let c315: T = c254 + c314;
-                    let c316: T = c184 * c307;
-                    let c317: T = c256 + c316;
-                    let c318: T = c188 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                    let c319: T = c285 * c318;
-                    let c320: T = c259 + c319;
-                    let c321: T = c172 * c318;
-                    let c322: T = c261 + c321;
-                    let c323: T = c176 * c318;
-                    let c324: T = c263 + c323;
-                    let c325: T = c180 * c318;
-                    let c326: T = c265 + c325;
-                    let c327: T = c184 * c318;
-                    let c328: T = c267 + c327;
-                    let c329: T = c188 * c318;
-                    let c330: T = c269 + c329;
-                    let c331: T = c192 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                    let c332: T = c285 * c331;
-                    let c333: T = c272 + c332;
-                    let c334: T = c172 * c331;
-                    let c335: T = c274 + c334;
-                    let c336: T = c176 * c331;
-                    let c337: T = c276 + c336;
-                    let c338: T = c180 * c331;
-                    let c339: T = c278 + c338;
-                    let c340: T = c184 * c331;
-                    let c341: T = c280 + c340;
-                    let c342: T = c188 * c331;
-                    let c343: T = c282 + c342;
-                    let c344: T = c192 * c331;
-                    let c345: T = c284 + c344;
-                    let c346: T = c140 * c148;
-                    let c347: T = c141 * c172;
-                    let c348: T = c346 + c347;
-                    let c349: T = c140 * c152;
-                    let c350: T = c141 * c176;
-                    let c351: T = c349 + c350;
-                    let c352: T = c140 * c156;
-                    let c353: T = c141 * c180;
-                    let c354: T = c352 + c353;
-                    let c355: T = c140 * c160;
-                    let c356: T = c141 * c184;
-                    let c357: T = c355 + c356;
-                    let c358: T = c140 * c164;
-                    let c359: T = c141 * c188;
-                    let c360: T = c358 + c359;
-                    let c361: T = c140 * c168;
-                    let c362: T = c141 * c192;
-                    let c363: T = c361 + c362;
-                    let c364: T = c141 * c148;
-                    let c365: T = c142 * c172;
-                    let c366: T = c364 + c365;
-                    let c367: T = c141 * c152;
-                    let c368: T = c142 * c176;
-                    let c369: T = c367 + c368;
-                    let c370: T = c141 * c156;
-                    let c371: T = c142 * c180;
-                    let c372: T = c370 + c371;
-                    let c373: T = c141 * c160;
-                    let c374: T = c142 * c184;
-                    let c375: T = c373 + c374;
-                    let c376: T = c141 * c164;
-                    let c377: T = c142 * c188;
-                    let c378: T = c376 + c377;
-                    let c379: T = c141 * c168;
-                    let c380: T = c142 * c192;
-                    let c381: T = c379 + c380;
-                    let c382: T = c143 * c148;
-                    let c383: T = c288 + c382;
-                    let c384: T = c144 * c172;
-                    let c385: T = c383 + c384;
-                    let c386: T = c148 * c348;
-                    let c387: T = c290 + c386;
-                    let c388: T = c172 * c366;
-                    let c389: T = c387 + c388;
-                    let c390: T = c143 * c152;
-                    let c391: T = c293 + c390;
-                    let c392: T = c144 * c176;
-                    let c393: T = c391 + c392;
-                    let c394: T = c152 * c348;
-                    let c395: T = c295 + c394;
-                    let c396: T = c176 * c366;
-                    let c397: T = c395 + c396;
-                    let c398: T = c152 * c351;
-                    let c399: T = c297 + c398;
-                    let c400: T = c176 * c369;
-                    let c401: T = c399 + c400;
-                    let c402: T = c143 * c156;
-                    let c403: T = c300 + c402;
-                    let c404: T = c144 * c180;
-                    let c405: T = c403 + c404;
-                    let c406: T = c156 * c348;
-                    let c407: T = c302 + c406;
-                    let c408: T = c180 * c366;
-                    let c409: T = c407 + c408;
-                    let c410: T = c156 * c351;
-                    let c411: T = c304 + c410;
-                    let c412: T = c180 * c369;
-                    let c413: T = c411 + c412;
-                    let c414: T = c156 * c354;
-                    let c415: T = c306 + c414;
-                    let c416: T = c180 * c372;
-                    let c417: T = c415 + c416;
-                    let c418: T = c143 * c160;
-                    let c419: T = c309 + c418;
-                    let c420: T = c144 * c184;
-                    let c421: T = c419 + c420;
-                    let c422: T = c160 * c348;
-                    let c423: T = c311 + c422;
-                    let c424: T = c184 * c366;
-                    let c425: T = c423 + c424;
-                    let c426: T = c160 * c351;
-                    let c427: T = c313 + c426;
-                    let c428: T = c184 * c369;
-                    let c429: T = c427 + c428;
-                    let c430: T = c160 * c354;
-                    let c431: T = c315 + c430;
-                    let c432: T = c184 * c372;
-                    let c433: T = c431 + c432;
-                    let c434: T = c160 * c357;
-                    let c435: T = c317 + c434;
-                    let c436: T = c184 * c375;
-                    let c437: T = c435 + c436;
-                    let c438: T = c143 * c164;
-                    let c439: T = c320 + c438;
-                    let c440: T = c144 * c188;
-                    let c441: T = c439 + c440;
-                    let c442: T = c164 * c348;
-                    let c443: T = c322 + c442;
-                    let c444: T = c188 * c366;
-                    let c445: T = c443 + c444;
-                    let c446: T = c164 * c351;
-                    let c447: T = c324 + c446;
-                    let c448: T = c188 * c369;
-                    let c449: T = c447 + c448;
-                    let c450: T = c164 * c354;
-                    let c451: T = c326 + c450;
-                    let c452: T = c188 * c372;
-                    let c453: T = c451 + c452;
-                    let c454: T = c164 * c357;
-                    let c455: T = c328 + c454;
-                    let c456: T = c188 * c375;
-                    let c457: T = c455 + c456;
-                    let c458: T = c164 * c360;
-                    let c459: T = c330 + c458;
-                    let c460: T = c188 * c378;
-                    let c461: T = c459 + c460;
-                    let c462: T = c143 * c168;
-                    let c463: T = c333 + c462;
-                    let c464: T = c144 * c192;
-                    let c465: T = c463 + c464;
-                    let c466: T = c168 * c348;
-                    let c467: T = c335 + c466;
-                    let c468: T = c192 * c366;
-                    let c469: T = c467 + c468;
-                    let c470: T = c168 * c351;
-                    let c471: T = c337 + c470;
-                    let c472: T = c192 * c369;
-                    let c473: T = c471 + c472;
-                    let c474: T = c168 * c354;
-                    let c475: T = c339 + c474;
-                    let c476: T = c192 * c372;
-                    let c477: T = c475 + c476;
-                    let c478: T = c168 * c357;
-                    let c479: T = c341 + c478;
-                    let c480: T = c192 * c375;
-                    let c481: T = c479 + c480;
-                    let c482: T = c168 * c360;
-                    let c483: T = c343 + c482;
-                    let c484: T = c192 * c378;
-                    let c485: T = c483 + c484;
-                    let c486: T = c168 * c363;
-                    let c487: T = c345 + c486;
-                    let c488: T = c192 * c381;
-                    let c489: T = c487 + c488;
-                    let c490: T = c19 * c130;
-                    let c491: T = c115 * c131;
-                    let c492: T = c490 + c491;
-                    let c493: T = c20 * c130;
-                    let c494: T = c115 * c132;
-                    let c495: T = c493 + c494;
-                    let c496: T = c21 * c130;
-                    let c497: T = c116 * c131;
-                    let c498: T = c496 + c497;
-                    let c499: T = c22 * c130;
-                    let c500: T = c116 * c132;
-                    let c501: T = c499 + c500;
-                    let c502: T = c23 * c130;
-                    let c503: T = c117 * c131;
-                    let c504: T = c502 + c503;
-                    let c505: T = c24 * c130;
-                    let c506: T = c117 * c132;
-                    let c507: T = c505 + c506;
+                    let c119: T = self.jac[k][0];
+                    let c120: T = self.jac[k][1];
+                    let c121: T = self.jac[k][2];
+                    let c122: T = self.jac[k][3];
+                    let c123: T = self.jac[k][4];
+                    let c124: T = self.jac[k][5];
+                    let c130: T = self.jac[k][6];
+                    let c131: T = self.jac[k][7];
+                    let c132: T = self.jac[k][8];
+                    let c133: T = self.jac[k][9];
+                    let c134: T = self.jac[k][10];
+                    let c135: T = self.jac[k][11];
+                    let c136: T = self.jac[k][12];
+                    let c137: T = self.jac[k][13];
+                    let c138: T = self.jac[k][14];
+                    let c139: T = self.jac[k][15];
+                    let c140: T = self.pen0_h[k][0];
+                    let c141: T = self.pen0_h[k][1];
+                    let c142: T = self.pen0_h[k][2];
+                    let c143: T = self.pen0_g[k][0];
+                    let c144: T = self.pen0_g[k][1];
+                    let c148: T = self.sens[0][0] + c19 * c119 + c115 * c121;
+                    let c152: T = self.sens[0][1] + c20 * c119 + c115 * c122;
+                    let c156: T = self.sens[0][2] + c21 * c119 + c116 * c121;
+                    let c160: T = self.sens[0][3] + c22 * c119 + c116 * c122;
+                    let c164: T = self.sens[0][4] + c23 * c119 + c117 * c121;
+                    let c168: T = self.sens[0][5] + c24 * c119 + c117 * c122;
+                    let c172: T = self.sens[1][0] + c19 * c120 + c115 * c123;
+                    let c176: T = self.sens[1][1] + c20 * c120 + c115 * c124;
+                    let c180: T = self.sens[1][2] + c21 * c120 + c116 * c123;
+                    let c184: T = self.sens[1][3] + c22 * c120 + c116 * c124;
+                    let c188: T = self.sens[1][4] + c23 * c120 + c117 * c123;
+                    let c192: T = self.sens[1][5] + c24 * c120 + c117 * c124;
+                    let c194: T = c20 + c115 * T::constant(0.1);
+                    let c196: T = c22 + c116 * T::constant(0.1);
+                    let c198: T = c24 + c117 * T::constant(0.1);
+                    let c223: T = self.obs[k][0] - reference.track[k][0];
+                    let c225: T = c148 * T::constant(10.0);
+                    let c230: T = c152 * T::constant(10.0);
+                    let c237: T = c156 * T::constant(10.0);
+                    let c246: T = c160 * T::constant(10.0);
+                    let c257: T = c164 * T::constant(10.0);
+                    let c270: T = c168 * T::constant(10.0);
+                    let c285: T = self.obs[k][1] - reference.track[k][1];
+                    let c286: T = c172 * T::constant(10.0);
+                    let c291: T = c176 * T::constant(10.0);
+                    let c298: T = c180 * T::constant(10.0);
+                    let c307: T = c184 * T::constant(10.0);
+                    let c318: T = c188 * T::constant(10.0);
+                    let c331: T = c192 * T::constant(10.0);
+                    let c348: T = c140 * c148 + c141 * c172;
+                    let c351: T = c140 * c152 + c141 * c176;
+                    let c354: T = c140 * c156 + c141 * c180;
+                    let c357: T = c140 * c160 + c141 * c184;
+                    let c360: T = c140 * c164 + c141 * c188;
+                    let c366: T = c141 * c148 + c142 * c172;
+                    let c369: T = c141 * c152 + c142 * c176;
+                    let c372: T = c141 * c156 + c142 * c180;
+                    let c375: T = c141 * c160 + c142 * c184;
+                    let c378: T = c141 * c164 + c142 * c188;
+                    let c385: T = self.gsum[0] + c223 * c225 + c285 * c286 + c143 * c148
+                        + c144 * c172;
+                    let c393: T = self.gsum[1] + c223 * c230 + c285 * c291 + c143 * c152
+                        + c144 * c176;
+                    let c405: T = self.gsum[2] + c223 * c237 + c285 * c298 + c143 * c156
+                        + c144 * c180;
+                    let c421: T = self.gsum[3] + c223 * c246 + c285 * c307 + c143 * c160
+                        + c144 * c184;
+                    let c441: T = self.gsum[4] + c223 * c257 + c285 * c318 + c143 * c164
+                        + c144 * c188;
+                    let c465: T = self.gsum[5] + c223 * c270 + c285 * c331 + c143 * c168
+                        + c144 * c192;
+                    let c492: T = c19 * c130 + c115 * c131;
+                    let c495: T = c20 * c130 + c115 * c132;
+                    let c498: T = c21 * c130 + c116 * c131;
+                    let c501: T = c22 * c130 + c116 * c132;
+                    let c504: T = c23 * c130 + c117 * c131;
                     let c508: T = c19 * c131;
-                    let c509: T = c20 * c131;
                     let c510: T = c115 * c133;
-                    let c511: T = c509 + c510;
+                    let c511: T = c20 * c131 + c510;
                     let c512: T = c21 * c131;
-                    let c513: T = c22 * c131;
                     let c514: T = c116 * c133;
-                    let c515: T = c513 + c514;
-                    let c516: T = c23 * c131;
-                    let c518: T = c117 * c133;
-                    let c520: T = c19 * c132;
-                    let c521: T = c510 + c520;
-                    let c522: T = c20 * c132;
-                    let c523: T = c115 * c134;
-                    let c524: T = c522 + c523;
-                    let c525: T = c21 * c132;
-                    let c526: T = c514 + c525;
-                    let c527: T = c22 * c132;
-                    let c528: T = c116 * c134;
-                    let c529: T = c527 + c528;
-                    let c530: T = c23 * c132;
-                    let c531: T = c518 + c530;
-                    let c532: T = c24 * c132;
-                    let c533: T = c117 * c134;
-                    let c534: T = c532 + c533;
-                    let c535: T = c94 * c119;
-                    let c536: T = c52 + c535;
-                    let c537: T = c19 * c492;
-                    let c538: T = c536 + c537;
-                    let c539: T = c115 * c508;
-                    let c540: T = c538 + c539;
-                    let c541: T = c95 * c119;
-                    let c542: T = c53 + c541;
-                    let c543: T = c20 * c492;
-                    let c544: T = c542 + c543;
-                    let c545: T = c115 * c521;
-                    let c546: T = c544 + c545;
-                    let c547: T = c96 * c119;
-                    let c548: T = c54 + c547;
-                    let c549: T = c20 * c495;
-                    let c550: T = c548 + c549;
-                    let c551: T = c115 * c524;
-                    let c552: T = c550 + c551;
-                    let c553: T = c97 * c119;
-                    let c554: T = c55 + c553;
-                    let c555: T = c21 * c492;
-                    let c556: T = c554 + c555;
-                    let c557: T = c116 * c508;
-                    let c558: T = c556 + c557;
-                    let c559: T = c98 * c119;
-                    let c560: T = c56 + c559;
-                    let c561: T = c21 * c495;
-                    let c562: T = c560 + c561;
-                    let c563: T = c116 * c511;
-                    let c564: T = c562 + c563;
-                    let c565: T = c99 * c119;
-                    let c566: T = c57 + c565;
-                    let c567: T = c21 * c498;
-                    let c568: T = c566 + c567;
-                    let c569: T = c116 * c512;
-                    let c570: T = c568 + c569;
-                    let c571: T = c100 * c119;
-                    let c572: T = c58 + c571;
-                    let c573: T = c22 * c492;
-                    let c574: T = c572 + c573;
-                    let c575: T = c116 * c521;
-                    let c576: T = c574 + c575;
-                    let c577: T = c101 * c119;
-                    let c578: T = c59 + c577;
-                    let c579: T = c22 * c495;
-                    let c580: T = c578 + c579;
-                    let c581: T = c116 * c524;
-                    let c582: T = c580 + c581;
-                    let c583: T = c102 * c119;
-                    let c584: T = c60 + c583;
-                    let c585: T = c22 * c498;
-                    let c586: T = c584 + c585;
-                    let c587: T = c116 * c526;
-                    let c588: T = c586 + c587;
-                    let c589: T = c103 * c119;
-                    let c590: T = c61 + c589;
-                    let c591: T = c22 * c501;
-                    let c592: T = c590 + c591;
-                    let c593: T = c116 * c529;
-                    let c594: T = c592 + c593;
-                    let c595: T = c104 * c119;
-                    let c596: T = c62 + c595;
-                    let c597: T = c23 * c492;
-                    let c598: T = c596 + c597;
-                    let c599: T = c117 * c508;
-                    let c600: T = c598 + c599;
-                    let c601: T = c105 * c119;
-                    let c602: T = c63 + c601;
-                    let c603: T = c23 * c495;
-                    let c604: T = c602 + c603;
-                    let c605: T = c117 * c511;
-                    let c606: T = c604 + c605;
-                    let c607: T = c106 * c119;
-                    let c608: T = c64 + c607;
-                    let c609: T = c23 * c498;
-                    let c610: T = c608 + c609;
-                    let c611: T = c117 * c512;
-                    let c612: T = c610 + c611;
-                    let c613: T = c107 * c119;
-                    let c614: T = c65 + c613;
-                    let c615: T = c23 * c501;
-                    let c616: T = c614 + c615;
-                    let c617: T = c117 * c515;
-                    let c618: T = c616 + c617;
-                    let c619: T = c108 * c119;
-                    let c620: T = c66 + c619;
-                    let c621: T = c23 * c504;
-                    let c622: T = c620 + c621;
-                    let c623: T = c117 * c516;
-                    let c624: T = c622 + c623;
-                    let c625: T = c109 * c119;
-                    let c626: T = c67 + c625;
-                    let c627: T = c24 * c492;
-                    let c628: T = c626 + c627;
-                    let c629: T = c117 * c521;
-                    let c630: T = c628 + c629;
-                    let c631: T = c110 * c119;
-                    let c632: T = c68 + c631;
-                    let c633: T = c24 * c495;
-                    let c634: T = c632 + c633;
-                    let c635: T = c117 * c524;
-                    let c636: T = c634 + c635;
-                    let c637: T = c111 * c119;
-                    let c638: T = c69 + c637;
-                    let c639: T = c24 * c498;
-                    let c640: T = c638 + c639;
-                    let c641: T = c117 * c526;
-                    let c642: T = c640 + c641;
-                    let c643: T = c112 * c119;
-                    let c644: T = c70 + c643;
-                    let c645: T = c24 * c501;
-                    let c646: T = c644 + c645;
-                    let c647: T = c117 * c529;
-                    let c648: T = c646 + c647;
-                    let c649: T = c113 * c119;
-                    let c650: T = c71 + c649;
-                    let c651: T = c24 * c504;
-                    let c652: T = c650 + c651;
-                    let c653: T = c117 * c531;
-                    let c654: T = c652 + c653;
-                    let c655: T = c114 * c119;
-                    let c656: T = c72 + c655;
-                    let c657: T = c24 * c507;
-                    let c658: T = c656 + c657;
-                    let c659: T = c117 * c534;
-                    let c660: T = c658 + c659;
-                    let c661: T = c19 * c135;
-                    let c662: T = c115 * c136;
-                    let c663: T = c661 + c662;
-                    let c664: T = c20 * c135;
-                    let c665: T = c115 * c137;
-                    let c666: T = c664 + c665;
-                    let c667: T = c21 * c135;
-                    let c668: T = c116 * c136;
-                    let c669: T = c667 + c668;
-                    let c670: T = c22 * c135;
-                    let c671: T = c116 * c137;
-                    let c672: T = c670 + c671;
-                    let c673: T = c23 * c135;
-                    let c674: T = c117 * c136;
-                    let c675: T = c673 + c674;
-                    let c676: T = c24 * c135;
-                    let c677: T = c117 * c137;
-                    let c678: T = c676 + c677;
+                    let c521: T = c510 + c19 * c132;
+                    let c524: T = c20 * c132 + c115 * c134;
+                    let c526: T = c514 + c21 * c132;
+                    let c529: T = c22 * c132 + c116 * c134;
+                    let c540: T = self.curv[0][0] + c94 * c119 + c19 * c492
+                        + c115 * c508;
+                    let c546: T = self.curv[0][1] + c95 * c119 + c20 * c492
+                        + c115 * c521;
+                    let c552: T = self.curv[0][2] + c96 * c119 + c20 * c495
+                        + c115 * c524;
+                    let c558: T = self.curv[0][3] + c97 * c119 + c21 * c492
+                        + c116 * c508;
+                    let c564: T = self.curv[0][4] + c98 * c119 + c21 * c495
+                        + c116 * c511;
+                    let c570: T = self.curv[0][5] + c99 * c119 + c21 * c498
+                        + c116 * c512;
+                    let c576: T = self.curv[0][6] + c100 * c119 + c22 * c492
+                        + c116 * c521;
+                    let c582: T = self.curv[0][7] + c101 * c119 + c22 * c495
+                        + c116 * c524;
+                    let c588: T = self.curv[0][8] + c102 * c119 + c22 * c498
+                        + c116 * c526;
+                    let c594: T = self.curv[0][9] + c103 * c119 + c22 * c501
+                        + c116 * c529;
+                    let c600: T = self.curv[0][10] + c104 * c119 + c23 * c492
+                        + c117 * c508;
+                    let c606: T = self.curv[0][11] + c105 * c119 + c23 * c495
+                        + c117 * c511;
+                    let c612: T = self.curv[0][12] + c106 * c119 + c23 * c498
+                        + c117 * c512;
+                    let c618: T = self.curv[0][13] + c107 * c119 + c23 * c501
+                        + c117 * (c22 * c131 + c514);
+                    let c624: T = self.curv[0][14] + c108 * c119 + c23 * c504
+                        + c117 * (c23 * c131);
+                    let c630: T = self.curv[0][15] + c109 * c119 + c24 * c492
+                        + c117 * c521;
+                    let c636: T = self.curv[0][16] + c110 * c119 + c24 * c495
+                        + c117 * c524;
+                    let c642: T = self.curv[0][17] + c111 * c119 + c24 * c498
+                        + c117 * c526;
+                    let c648: T = self.curv[0][18] + c112 * c119 + c24 * c501
+                        + c117 * c529;
+                    let c654: T = self.curv[0][19] + c113 * c119 + c24 * c504
+                        + c117 * (c117 * c133 + c23 * c132);
+                    let c660: T = self.curv[0][20] + c114 * c119
+                        + c24 * (c24 * c130 + c117 * c132)
+                        + c117 * (c24 * c132 + c117 * c134);
+                    let c663: T = c19 * c135 + c115 * c136;
+                    let c666: T = c20 * c135 + c115 * c137;
+                    let c669: T = c21 * c135 + c116 * c136;
+                    let c672: T = c22 * c135 + c116 * c137;
+                    let c675: T = c23 * c135 + c117 * c136;
                     let c679: T = c19 * c136;
-                    let c680: T = c20 * c136;
                     let c681: T = c115 * c138;
-                    let c682: T = c680 + c681;
+                    let c682: T = c20 * c136 + c681;
                     let c683: T = c21 * c136;
-                    let c684: T = c22 * c136;
                     let c685: T = c116 * c138;
-                    let c686: T = c684 + c685;
-                    let c687: T = c23 * c136;
-                    let c689: T = c117 * c138;
-                    let c691: T = c19 * c137;
-                    let c692: T = c681 + c691;
-                    let c693: T = c20 * c137;
-                    let c694: T = c115 * c139;
-                    let c695: T = c693 + c694;
-                    let c696: T = c21 * c137;
-                    let c697: T = c685 + c696;
-                    let c698: T = c22 * c137;
-                    let c699: T = c116 * c139;
-                    let c700: T = c698 + c699;
-                    let c701: T = c23 * c137;
-                    let c702: T = c689 + c701;
-                    let c703: T = c24 * c137;
-                    let c704: T = c117 * c139;
-                    let c705: T = c703 + c704;
-                    let c706: T = c94 * c120;
-                    let c707: T = c73 + c706;
-                    let c708: T = c19 * c663;
-                    let c709: T = c707 + c708;
-                    let c710: T = c115 * c679;
-                    let c711: T = c709 + c710;
-                    let c712: T = c95 * c120;
-                    let c713: T = c74 + c712;
-                    let c714: T = c20 * c663;
-                    let c715: T = c713 + c714;
-                    let c716: T = c115 * c692;
-                    let c717: T = c715 + c716;
-                    let c718: T = c96 * c120;
-                    let c719: T = c75 + c718;
-                    let c720: T = c20 * c666;
-                    let c721: T = c719 + c720;
-                    let c722: T = c115 * c695;
-                    let c723: T = c721 + c722;
-                    let c724: T = c97 * c120;
-                    let c725: T = c76 + c724;
-                    let c726: T = c21 * c663;
-                    let c727: T = c725 + c726;
-                    let c728: T = c116 * c679;
-                    let c729: T = c727 + c728;
-                    let c730: T = c98 * c120;
-                    let c731: T = c77 + c730;
-                    let c732: T = c21 * c666;
-                    let c733: T = c731 + c732;
-                    let c734: T = c116 * c682;
-                    let c735: T = c733 + c734;
-                    let c736: T = c99 * c120;
-                    let c737: T = c78 + c736;
-                    let c738: T = c21 * c669;
-                    let c739: T = c737 + c738;
-                    let c740: T = c116 * c683;
-                    let c741: T = c739 + c740;
-                    let c742: T = c100 * c120;
-                    let c743: T = c79 + c742;
-                    let c744: T = c22 * c663;
-                    let c745: T = c743 + c744;
-                    let c746: T = c116 * c692;
-                    let c747: T = c745 + c746;
-                    let c748: T = c101 * c120;
-                    let c749: T = c80 + c748;
-                    let c750: T = c22 * c666;
-                    let c751: T = c749 + c750;
-                    let c752: T = c116 * c695;
-                    let c753: T = c751 + c752;
-                    let c754: T = c102 * c120;
-                    let c755: T = c81 + c754;
-                    let c756: T = c22 * c669;
-                    let c757: T = c755 + c756;
-                    let c758: T = c116 * c697;
-                    let c759: T = c757 + c758;
-                    let c760: T = c103 * c120;
-                    let c761: T = c82 + c760;
-                    let c762: T = c22 * c672;
-                    let c763: T = c761 + c762;
-                    let c764: T = c116 * c700;
-                    let c765: T = c763 + c764;
-                    let c766: T = c104 * c120;
-                    let c767: T = c83 + c766;
-                    let c768: T = c23 * c663;
-                    let c769: T = c767 + c768;
-                    let c770: T = c117 * c679;
-                    let c771: T = c769 + c770;
-                    let c772: T = c105 * c120;
-                    let c773: T = c84 + c772;
-                    let c774: T = c23 * c666;
-                    let c775: T = c773 + c774;
-                    let c776: T = c117 * c682;
-                    let c777: T = c775 + c776;
-                    let c778: T = c106 * c120;
-                    let c779: T = c85 + c778;
-                    let c780: T = c23 * c669;
-                    let c781: T = c779 + c780;
-                    let c782: T = c117 * c683;
-                    let c783: T = c781 + c782;
-                    let c784: T = c107 * c120;
-                    let c785: T = c86 + c784;
-                    let c786: T = c23 * c672;
-                    let c787: T = c785 + c786;
-                    let c788: T = c117 * c686;
-                    let c789: T = c787 + c788;
-                    let c790: T = c108 * c120;
-                    let c791: T = c87 + c790;
-                    let c792: T = c23 * c675;
-                    let c793: T = c791 + c792;
-                    let c794: T = c117 * c687;
-                    let c795: T = c793 + c794;
-                    let c796: T = c109 * c120;
-                    let c797: T = c88 + c796;
-                    let c798: T = c24 * c663;
-                    let c799: T = c797 + c798;
-                    let c800: T = c117 * c692;
-                    let c801: T = c799 + c800;
-                    let c802: T = c110 * c120;
-                    let c803: T = c89 + c802;
-                    let c804: T = c24 * c666;
-                    let c805: T = c803 + c804;
-                    let c806: T = c117 * c695;
-                    let c807: T = c805 + c806;
-                    let c808: T = c111 * c120;
-                    let c809: T = c90 + c808;
-                    let c810: T = c24 * c669;
-                    let c811: T = c809 + c810;
-                    let c812: T = c117 * c697;
-                    let c813: T = c811 + c812;
-                    let c814: T = c112 * c120;
-                    let c815: T = c91 + c814;
-                    let c816: T = c24 * c672;
-                    let c817: T = c815 + c816;
-                    let c818: T = c117 * c700;
-                    let c819: T = c817 + c818;
-                    let c820: T = c113 * c120;
-                    let c821: T = c92 + c820;
-                    let c822: T = c24 * c675;
-                    let c823: T = c821 + c822;
-                    let c824: T = c117 * c702;
-                    let c825: T = c823 + c824;
-                    let c826: T = c114 * c120;
-                    let c827: T = c93 + c826;
-                    let c828: T = c24 * c678;
-                    let c829: T = c827 + c828;
-                    let c830: T = c117 * c705;
-                    let c831: T = c829 + c830;
-                    let c832: T = c223 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                    let c833: T = <T as ::mpc_runtime::Scalar>::constant(10.0) * c285;
-                    let c834: T = c143 + c832;
-                    let c835: T = c144 + c833;
-                    let c836: T = c540 * c834;
-                    let c837: T = c711 * c835;
-                    let c838: T = c836 + c837;
-                    let c839: T = c546 * c834;
-                    let c840: T = c717 * c835;
-                    let c841: T = c839 + c840;
-                    let c842: T = c552 * c834;
-                    let c843: T = c723 * c835;
-                    let c844: T = c842 + c843;
-                    let c845: T = c558 * c834;
-                    let c846: T = c729 * c835;
-                    let c847: T = c845 + c846;
-                    let c848: T = c564 * c834;
-                    let c849: T = c735 * c835;
-                    let c850: T = c848 + c849;
-                    let c851: T = c570 * c834;
-                    let c852: T = c741 * c835;
-                    let c853: T = c851 + c852;
-                    let c854: T = c576 * c834;
-                    let c855: T = c747 * c835;
-                    let c856: T = c854 + c855;
-                    let c857: T = c582 * c834;
-                    let c858: T = c753 * c835;
-                    let c859: T = c857 + c858;
-                    let c860: T = c588 * c834;
-                    let c861: T = c759 * c835;
-                    let c862: T = c860 + c861;
-                    let c863: T = c594 * c834;
-                    let c864: T = c765 * c835;
-                    let c865: T = c863 + c864;
-                    let c866: T = c600 * c834;
-                    let c867: T = c771 * c835;
-                    let c868: T = c866 + c867;
-                    let c869: T = c606 * c834;
-                    let c870: T = c777 * c835;
-                    let c871: T = c869 + c870;
-                    let c872: T = c612 * c834;
-                    let c873: T = c783 * c835;
-                    let c874: T = c872 + c873;
-                    let c875: T = c618 * c834;
-                    let c876: T = c789 * c835;
-                    let c877: T = c875 + c876;
-                    let c878: T = c624 * c834;
-                    let c879: T = c795 * c835;
-                    let c880: T = c878 + c879;
-                    let c881: T = c630 * c834;
-                    let c882: T = c801 * c835;
-                    let c883: T = c881 + c882;
-                    let c884: T = c636 * c834;
-                    let c885: T = c807 * c835;
-                    let c886: T = c884 + c885;
-                    let c887: T = c642 * c834;
-                    let c888: T = c813 * c835;
-                    let c889: T = c887 + c888;
-                    let c890: T = c648 * c834;
-                    let c891: T = c819 * c835;
-                    let c892: T = c890 + c891;
-                    let c893: T = c654 * c834;
-                    let c894: T = c825 * c835;
-                    let c895: T = c893 + c894;
-                    let c896: T = c660 * c834;
-                    let c897: T = c831 * c835;
-                    let c898: T = c896 + c897;
-                    let c899: T = c389 + c838;
-                    let c900: T = c397 + c841;
-                    let c901: T = c401 + c844;
-                    let c902: T = c409 + c847;
-                    let c903: T = c413 + c850;
-                    let c904: T = c417 + c853;
-                    let c905: T = c425 + c856;
-                    let c906: T = c429 + c859;
-                    let c907: T = c433 + c862;
-                    let c908: T = c437 + c865;
-                    let c909: T = c445 + c868;
-                    let c910: T = c449 + c871;
-                    let c911: T = c453 + c874;
-                    let c912: T = c457 + c877;
-                    let c913: T = c461 + c880;
-                    let c914: T = c469 + c883;
-                    let c915: T = c473 + c886;
-                    let c916: T = c477 + c889;
-                    let c917: T = c481 + c892;
-                    let c918: T = c485 + c895;
-                    let c919: T = c489 + c898;
+                    let c692: T = c681 + c19 * c137;
+                    let c695: T = c20 * c137 + c115 * c139;
+                    let c697: T = c685 + c21 * c137;
+                    let c700: T = c22 * c137 + c116 * c139;
+                    let c711: T = self.curv[1][0] + c94 * c120 + c19 * c663
+                        + c115 * c679;
+                    let c717: T = self.curv[1][1] + c95 * c120 + c20 * c663
+                        + c115 * c692;
+                    let c723: T = self.curv[1][2] + c96 * c120 + c20 * c666
+                        + c115 * c695;
+                    let c729: T = self.curv[1][3] + c97 * c120 + c21 * c663
+                        + c116 * c679;
+                    let c735: T = self.curv[1][4] + c98 * c120 + c21 * c666
+                        + c116 * c682;
+                    let c741: T = self.curv[1][5] + c99 * c120 + c21 * c669
+                        + c116 * c683;
+                    let c747: T = self.curv[1][6] + c100 * c120 + c22 * c663
+                        + c116 * c692;
+                    let c753: T = self.curv[1][7] + c101 * c120 + c22 * c666
+                        + c116 * c695;
+                    let c759: T = self.curv[1][8] + c102 * c120 + c22 * c669
+                        + c116 * c697;
+                    let c765: T = self.curv[1][9] + c103 * c120 + c22 * c672
+                        + c116 * c700;
+                    let c771: T = self.curv[1][10] + c104 * c120 + c23 * c663
+                        + c117 * c679;
+                    let c777: T = self.curv[1][11] + c105 * c120 + c23 * c666
+                        + c117 * c682;
+                    let c783: T = self.curv[1][12] + c106 * c120 + c23 * c669
+                        + c117 * c683;
+                    let c789: T = self.curv[1][13] + c107 * c120 + c23 * c672
+                        + c117 * (c22 * c136 + c685);
+                    let c795: T = self.curv[1][14] + c108 * c120 + c23 * c675
+                        + c117 * (c23 * c136);
+                    let c801: T = self.curv[1][15] + c109 * c120 + c24 * c663
+                        + c117 * c692;
+                    let c807: T = self.curv[1][16] + c110 * c120 + c24 * c666
+                        + c117 * c695;
+                    let c813: T = self.curv[1][17] + c111 * c120 + c24 * c669
+                        + c117 * c697;
+                    let c819: T = self.curv[1][18] + c112 * c120 + c24 * c672
+                        + c117 * c700;
+                    let c825: T = self.curv[1][19] + c113 * c120 + c24 * c675
+                        + c117 * (c117 * c138 + c23 * c137);
+                    let c831: T = self.curv[1][20] + c114 * c120
+                        + c24 * (c24 * c135 + c117 * c137)
+                        + c117 * (c24 * c137 + c117 * c139);
+                    let c834: T = c143 + c223 * T::constant(10.0);
+                    let c835: T = c144 + T::constant(10.0) * c285;
+                    let c899: T = self.hsum[0][0] + c148 * c225 + c172 * c286
+                        + c148 * c348 + c172 * c366 + (c540 * c834 + c711 * c835);
+                    let c900: T = self.hsum[1][0] + c148 * c230 + c172 * c291
+                        + c152 * c348 + c176 * c366 + (c546 * c834 + c717 * c835);
+                    let c901: T = self.hsum[1][1] + c152 * c230 + c176 * c291
+                        + c152 * c351 + c176 * c369 + (c552 * c834 + c723 * c835);
+                    let c902: T = self.hsum[2][0] + c148 * c237 + c172 * c298
+                        + c156 * c348 + c180 * c366 + (c558 * c834 + c729 * c835);
+                    let c903: T = self.hsum[2][1] + c152 * c237 + c176 * c298
+                        + c156 * c351 + c180 * c369 + (c564 * c834 + c735 * c835);
+                    let c904: T = self.hsum[2][2] + c156 * c237 + c180 * c298
+                        + c156 * c354 + c180 * c372 + (c570 * c834 + c741 * c835);
+                    let c905: T = self.hsum[3][0] + c148 * c246 + c172 * c307
+                        + c160 * c348 + c184 * c366 + (c576 * c834 + c747 * c835);
+                    let c906: T = self.hsum[3][1] + c152 * c246 + c176 * c307
+                        + c160 * c351 + c184 * c369 + (c582 * c834 + c753 * c835);
+                    let c907: T = self.hsum[3][2] + c156 * c246 + c180 * c307
+                        + c160 * c354 + c184 * c372 + (c588 * c834 + c759 * c835);
+                    let c908: T = self.hsum[3][3] + c160 * c246 + c184 * c307
+                        + c160 * c357 + c184 * c375 + (c594 * c834 + c765 * c835);
+                    let c909: T = self.hsum[4][0] + c148 * c257 + c172 * c318
+                        + c164 * c348 + c188 * c366 + (c600 * c834 + c771 * c835);
+                    let c910: T = self.hsum[4][1] + c152 * c257 + c176 * c318
+                        + c164 * c351 + c188 * c369 + (c606 * c834 + c777 * c835);
+                    let c911: T = self.hsum[4][2] + c156 * c257 + c180 * c318
+                        + c164 * c354 + c188 * c372 + (c612 * c834 + c783 * c835);
+                    let c912: T = self.hsum[4][3] + c160 * c257 + c184 * c318
+                        + c164 * c357 + c188 * c375 + (c618 * c834 + c789 * c835);
+                    let c913: T = self.hsum[4][4] + c164 * c257 + c188 * c318
+                        + c164 * c360 + c188 * c378 + (c624 * c834 + c795 * c835);
+                    let c914: T = self.hsum[5][0] + c148 * c270 + c172 * c331
+                        + c168 * c348 + c192 * c366 + (c630 * c834 + c801 * c835);
+                    let c915: T = self.hsum[5][1] + c152 * c270 + c176 * c331
+                        + c168 * c351 + c192 * c369 + (c636 * c834 + c807 * c835);
+                    let c916: T = self.hsum[5][2] + c156 * c270 + c180 * c331
+                        + c168 * c354 + c192 * c372 + (c642 * c834 + c813 * c835);
+                    let c917: T = self.hsum[5][3] + c160 * c270 + c184 * c331
+                        + c168 * c357 + c192 * c375 + (c648 * c834 + c819 * c835);
+                    let c918: T = self.hsum[5][4] + c164 * c270 + c188 * c331
+                        + c168 * c360 + c192 * c378 + (c654 * c834 + c825 * c835);
+                    let c919: T = self.hsum[5][5] + c168 * c270 + c192 * c331
+                        + c168 * (c140 * c168 + c141 * c192)
+                        + c192 * (c141 * c168 + c142 * c192)
+                        + (c660 * c834 + c831 * c835);
                     self.sens[0usize][0usize] = c148;
                     self.sens[0usize][1usize] = c152;
                     self.sens[0usize][2usize] = c156;
@@ -8536,14 +3751,8 @@ for ObstacleUnicycleExactKernels<T> {
     ) {
         let p = params.scalars();
         let uprev = reference.previous_input.to_array();
-        let lo: [T; 2usize] = [
-            <T as ::mpc_runtime::Scalar>::constant(0.0),
-            <T as ::mpc_runtime::Scalar>::constant(-1.5),
-        ];
-        let hi: [T; 2usize] = [
-            <T as ::mpc_runtime::Scalar>::constant(1.0),
-            <T as ::mpc_runtime::Scalar>::constant(1.5),
-        ];
+        let lo: [T; 2usize] = [T::constant(0.0), T::constant(-1.5)];
+        let hi: [T; 2usize] = [T::constant(1.0), T::constant(1.5)];
         for j in 0..3usize {
             for i in 0..2usize {
                 qp.lb[j * 2usize + i] = lo[i];
@@ -8587,9 +3796,9 @@ for ObstacleUnicycleExactKernels<T> {
             self.jac[k] = jac;
             let (obs, obs_jac) = ObstacleUnicycleExact::observe(&next, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
             self.obs[k] = obs;
@@ -8618,23 +3827,11 @@ for ObstacleUnicycleExactKernels<T> {
         for k in (0..15usize).rev() {
             let obs = &self.obs[k];
             let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
-            dy[0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(10.0)
-                    * (obs[0usize] - reference.track[k][0usize]);
-            dy[1usize]
-                += <T as ::mpc_runtime::Scalar>::constant(10.0)
-                    * (obs[1usize] - reference.track[k][1usize]);
+            dy[0usize] += T::constant(10.0) * (obs[0usize] - reference.track[k][0usize]);
+            dy[1usize] += T::constant(10.0) * (obs[1usize] - reference.track[k][1usize]);
             let c: [[T; 3usize]; 2usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                ],
+                [T::constant(1.0), T::constant(0.0), T::constant(0.0)],
+                [T::constant(0.0), T::constant(1.0), T::constant(0.0)],
             ];
             for o in 0..2usize {
                 for i in 0..3usize {
@@ -8647,10 +3844,7 @@ for ObstacleUnicycleExactKernels<T> {
             let b: [[T; 2usize]; 3usize] = [
                 [self.jac[k][2usize], self.jac[k][3usize]],
                 [self.jac[k][4usize], self.jac[k][5usize]],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.1),
-                ],
+                [T::constant(0.0), T::constant(0.1)],
             ];
             let m = k.min(2usize);
             for i in 0..2usize {
@@ -8659,21 +3853,9 @@ for ObstacleUnicycleExactKernels<T> {
                 }
             }
             let a: [[T; 3usize]; 3usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    self.jac[k][0usize],
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    self.jac[k][1usize],
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                ],
+                [T::constant(1.0), T::constant(0.0), self.jac[k][0usize]],
+                [T::constant(0.0), T::constant(1.0), self.jac[k][1usize]],
+                [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
             ];
             lambda = ::core::array::from_fn(|i| {
                 let mut s = <T as ::mpc_runtime::Real>::ZERO;
@@ -8686,44 +3868,34 @@ for ObstacleUnicycleExactKernels<T> {
         for j in 0..3usize {
             let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
             grad[j * 2usize + 0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.2)
-                    * (moves[j][0usize] - uref[0usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1)
-                        * (moves[j][0usize] - previous);
+                += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                    + T::constant(0.1) * (moves[j][0usize] - previous);
             if j > 0 {
                 grad[(j - 1) * 2usize + 0usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.1)
-                        * (moves[j][0usize] - previous);
+                    -= T::constant(0.1) * (moves[j][0usize] - previous);
             }
         }
         for j in 0..3usize {
             let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
             grad[j * 2usize + 1usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.2)
-                    * (moves[j][1usize] - uref[1usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1)
-                        * (moves[j][1usize] - previous);
+                += T::constant(0.2) * (moves[j][1usize] - uref[1usize])
+                    + T::constant(0.1) * (moves[j][1usize] - previous);
             if j > 0 {
                 grad[(j - 1) * 2usize + 1usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.1)
-                        * (moves[j][1usize] - previous);
+                    -= T::constant(0.1) * (moves[j][1usize] - previous);
             }
         }
         for j in 0..3usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
         }
         for j in 0..3usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
         }
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -8751,9 +3923,9 @@ for ObstacleUnicycleExactKernels<T> {
             states[k] = x;
             let obs = ObstacleUnicycleExact::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
                 cost += ObstacleUnicycleExact::penalty0_value(&x, &p, &e);
             }
@@ -8762,17 +3934,13 @@ for ObstacleUnicycleExactKernels<T> {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
         }
         for j in 0..3usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
         }
         (cost, states)
     }

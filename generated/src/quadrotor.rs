@@ -187,24 +187,17 @@ impl Quadrotor {
         u: &[S; 2usize],
         p: &[S; 0usize],
     ) -> [S; 6usize] {
-        let t2: S = x[2usize];
-        let t3: S = x[3usize];
-        let t4: S = x[4usize];
-        let t5: S = x[5usize];
-        let t6: S = u[0usize];
-        let t7: S = u[1usize];
+        let t2: S = x[2];
+        let t3: S = x[3];
+        let t4: S = x[4];
+        let t5: S = x[5];
+        let t6: S = u[0];
+        let t7: S = u[1];
         let t8: S = t6 + t7;
-        let t9: S = -t8;
-        let t10: S = ::mpc_runtime::Scalar::sin(t2);
-        let t11: S = t9 * t10;
-        let t14: S = t11 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t15: S = ::mpc_runtime::Scalar::cos(t2);
-        let t16: S = t8 * t15;
-        let t17: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t16;
-        let t19: S = t17 - <S as ::mpc_runtime::Scalar>::constant(9.81);
-        let t21: S = t6 - t7;
-        let t22: S = <S as ::mpc_runtime::Scalar>::constant(0.15) * t21;
-        let t24: S = t22 / <S as ::mpc_runtime::Scalar>::constant(0.004);
+        let t14: S = -t8 * ::mpc_runtime::Scalar::sin(t2) * S::constant(2.0);
+        let t19: S = S::constant(2.0) * (t8 * ::mpc_runtime::Scalar::cos(t2))
+            - S::constant(9.81);
+        let t24: S = S::constant(0.15) * (t6 - t7) / S::constant(0.004);
         [t3, t4, t5, t14, t19, t24]
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
@@ -214,191 +207,98 @@ impl Quadrotor {
         u: &[S; 2usize],
         p: &[S; 0usize],
     ) -> [S; 6usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t3: S = x[3usize];
-        let t4: S = x[4usize];
-        let t5: S = x[5usize];
-        let t6: S = u[0usize];
-        let t7: S = u[1usize];
+        let t2: S = x[2];
+        let t3: S = x[3];
+        let t4: S = x[4];
+        let t5: S = x[5];
+        let t6: S = u[0];
+        let t7: S = u[1];
         let t8: S = t6 + t7;
         let t9: S = -t8;
-        let t10: S = ::mpc_runtime::Scalar::sin(t2);
-        let t11: S = t9 * t10;
-        let t14: S = t11 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t15: S = ::mpc_runtime::Scalar::cos(t2);
-        let t16: S = t8 * t15;
-        let t17: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t16;
-        let t19: S = t17 - <S as ::mpc_runtime::Scalar>::constant(9.81);
-        let t21: S = t6 - t7;
-        let t22: S = <S as ::mpc_runtime::Scalar>::constant(0.15) * t21;
-        let t24: S = t22 / <S as ::mpc_runtime::Scalar>::constant(0.004);
-        let t30: S = t5 * <S as ::mpc_runtime::Scalar>::constant(0.0125);
-        let t31: S = t2 + t30;
-        let t33: S = t11 * <S as ::mpc_runtime::Scalar>::constant(0.025);
-        let t34: S = t3 + t33;
-        let t35: S = t19 * <S as ::mpc_runtime::Scalar>::constant(0.0125);
-        let t36: S = t4 + t35;
-        let t37: S = t24 * <S as ::mpc_runtime::Scalar>::constant(0.0125);
+        let t11: S = t9 * ::mpc_runtime::Scalar::sin(t2);
+        let t19: S = S::constant(2.0) * (t8 * ::mpc_runtime::Scalar::cos(t2))
+            - S::constant(9.81);
+        let t24: S = S::constant(0.15) * (t6 - t7) / S::constant(0.004);
+        let t31: S = t2 + t5 * S::constant(0.0125);
+        let t37: S = t24 * S::constant(0.0125);
         let t38: S = t5 + t37;
-        let t39: S = ::mpc_runtime::Scalar::sin(t31);
-        let t40: S = t9 * t39;
-        let t41: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t40;
-        let t42: S = ::mpc_runtime::Scalar::cos(t31);
-        let t43: S = t8 * t42;
-        let t44: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t43;
-        let t45: S = t44 - <S as ::mpc_runtime::Scalar>::constant(9.81);
-        let t50: S = <S as ::mpc_runtime::Scalar>::constant(0.0125) * t38;
-        let t51: S = t2 + t50;
-        let t52: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t40;
-        let t53: S = t3 + t52;
-        let t54: S = <S as ::mpc_runtime::Scalar>::constant(0.0125) * t45;
-        let t55: S = t4 + t54;
-        let t56: S = ::mpc_runtime::Scalar::sin(t51);
-        let t57: S = t9 * t56;
-        let t58: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t57;
-        let t59: S = ::mpc_runtime::Scalar::cos(t51);
-        let t60: S = t8 * t59;
-        let t61: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t60;
-        let t62: S = t61 - <S as ::mpc_runtime::Scalar>::constant(9.81);
-        let t67: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t38;
-        let t68: S = t2 + t67;
-        let t70: S = t57 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t71: S = t3 + t70;
-        let t72: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t62;
-        let t73: S = t4 + t72;
-        let t74: S = t24 * <S as ::mpc_runtime::Scalar>::constant(0.025);
-        let t75: S = t5 + t74;
-        let t76: S = ::mpc_runtime::Scalar::sin(t68);
-        let t77: S = t9 * t76;
-        let t78: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t77;
-        let t79: S = ::mpc_runtime::Scalar::cos(t68);
-        let t80: S = t8 * t79;
-        let t81: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t80;
-        let t82: S = t81 - <S as ::mpc_runtime::Scalar>::constant(9.81);
-        let t83: S = t34 + t53;
-        let t84: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t83;
-        let t85: S = t3 + t84;
-        let t86: S = t71 + t85;
-        let t88: S = t86 * <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667);
-        let t89: S = t0 + t88;
-        let t90: S = t36 + t55;
-        let t91: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t90;
-        let t92: S = t4 + t91;
-        let t93: S = t73 + t92;
-        let t94: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667) * t93;
-        let t95: S = t1 + t94;
-        let t96: S = t38 + t38;
-        let t97: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t96;
-        let t98: S = t5 + t97;
-        let t99: S = t75 + t98;
-        let t100: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667) * t99;
-        let t101: S = t2 + t100;
-        let t102: S = t41 + t58;
-        let t103: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t102;
-        let t104: S = t14 + t103;
-        let t105: S = t78 + t104;
-        let t106: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t105;
-        let t107: S = t3 + t106;
-        let t108: S = t45 + t62;
-        let t109: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t108;
-        let t110: S = t19 + t109;
-        let t111: S = t82 + t110;
-        let t112: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t111;
-        let t113: S = t4 + t112;
-        let t114: S = t24 + t24;
-        let t115: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t114;
-        let t116: S = t24 + t115;
-        let t117: S = t24 + t116;
-        let t118: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t117;
+        let t40: S = t9 * ::mpc_runtime::Scalar::sin(t31);
+        let t45: S = S::constant(2.0) * (t8 * ::mpc_runtime::Scalar::cos(t31))
+            - S::constant(9.81);
+        let t51: S = t2 + S::constant(0.0125) * t38;
+        let t57: S = t9 * ::mpc_runtime::Scalar::sin(t51);
+        let t62: S = S::constant(2.0) * (t8 * ::mpc_runtime::Scalar::cos(t51))
+            - S::constant(9.81);
+        let t68: S = t2 + S::constant(0.025) * t38;
+        let t74: S = t24 * S::constant(0.025);
+        let t101: S = t2
+            + S::constant(0.004166666666666667)
+                * (t5 + t74 + (t5 + S::constant(2.0) * (t38 + t38)));
+        let t107: S = t3
+            + S::constant(0.004166666666666667)
+                * (S::constant(2.0) * (t9 * ::mpc_runtime::Scalar::sin(t68))
+                    + (t11 * S::constant(2.0)
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t40 + S::constant(2.0) * t57)));
+        let t113: S = t4
+            + S::constant(0.004166666666666667)
+                * (S::constant(2.0) * (t8 * ::mpc_runtime::Scalar::cos(t68))
+                    - S::constant(9.81) + (t19 + S::constant(2.0) * (t45 + t62)));
+        let t118: S = S::constant(0.004166666666666667)
+            * (t24 + (t24 + S::constant(2.0) * (t24 + t24)));
         let t119: S = t5 + t118;
-        let t120: S = ::mpc_runtime::Scalar::sin(t101);
-        let t121: S = t9 * t120;
-        let t122: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t121;
-        let t123: S = ::mpc_runtime::Scalar::cos(t101);
-        let t124: S = t8 * t123;
-        let t125: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t124;
-        let t126: S = t125 - <S as ::mpc_runtime::Scalar>::constant(9.81);
-        let t131: S = <S as ::mpc_runtime::Scalar>::constant(0.0125) * t119;
-        let t132: S = t101 + t131;
-        let t133: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t121;
-        let t134: S = t107 + t133;
-        let t135: S = <S as ::mpc_runtime::Scalar>::constant(0.0125) * t126;
-        let t136: S = t113 + t135;
+        let t121: S = t9 * ::mpc_runtime::Scalar::sin(t101);
+        let t126: S = S::constant(2.0) * (t8 * ::mpc_runtime::Scalar::cos(t101))
+            - S::constant(9.81);
+        let t132: S = t101 + S::constant(0.0125) * t119;
         let t137: S = t37 + t119;
-        let t138: S = ::mpc_runtime::Scalar::sin(t132);
-        let t139: S = t9 * t138;
-        let t140: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t139;
-        let t141: S = ::mpc_runtime::Scalar::cos(t132);
-        let t142: S = t8 * t141;
-        let t143: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t142;
-        let t144: S = t143 - <S as ::mpc_runtime::Scalar>::constant(9.81);
-        let t149: S = <S as ::mpc_runtime::Scalar>::constant(0.0125) * t137;
-        let t150: S = t101 + t149;
-        let t151: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t139;
-        let t152: S = t107 + t151;
-        let t153: S = <S as ::mpc_runtime::Scalar>::constant(0.0125) * t144;
-        let t154: S = t113 + t153;
-        let t155: S = ::mpc_runtime::Scalar::sin(t150);
-        let t156: S = t9 * t155;
-        let t157: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t156;
-        let t158: S = ::mpc_runtime::Scalar::cos(t150);
-        let t159: S = t8 * t158;
-        let t160: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t159;
-        let t161: S = t160 - <S as ::mpc_runtime::Scalar>::constant(9.81);
-        let t166: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t137;
-        let t167: S = t101 + t166;
-        let t168: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t156;
-        let t169: S = t107 + t168;
-        let t170: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t161;
-        let t171: S = t113 + t170;
-        let t172: S = t74 + t119;
-        let t173: S = ::mpc_runtime::Scalar::sin(t167);
-        let t174: S = t9 * t173;
-        let t175: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t174;
-        let t176: S = ::mpc_runtime::Scalar::cos(t167);
-        let t177: S = t8 * t176;
-        let t178: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t177;
-        let t179: S = t178 - <S as ::mpc_runtime::Scalar>::constant(9.81);
-        let t180: S = t134 + t152;
-        let t181: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t180;
-        let t182: S = t107 + t181;
-        let t183: S = t169 + t182;
-        let t184: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t183;
-        let t185: S = t89 + t184;
-        let t186: S = t136 + t154;
-        let t187: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t186;
-        let t188: S = t113 + t187;
-        let t189: S = t171 + t188;
-        let t190: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t189;
-        let t191: S = t95 + t190;
-        let t192: S = t137 + t137;
-        let t193: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t192;
-        let t194: S = t119 + t193;
-        let t195: S = t172 + t194;
-        let t196: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t195;
-        let t197: S = t101 + t196;
-        let t198: S = t140 + t157;
-        let t199: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t198;
-        let t200: S = t122 + t199;
-        let t201: S = t175 + t200;
-        let t202: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t201;
-        let t203: S = t107 + t202;
-        let t204: S = t144 + t161;
-        let t205: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t204;
-        let t206: S = t126 + t205;
-        let t207: S = t179 + t206;
-        let t208: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t207;
-        let t209: S = t113 + t208;
+        let t139: S = t9 * ::mpc_runtime::Scalar::sin(t132);
+        let t144: S = S::constant(2.0) * (t8 * ::mpc_runtime::Scalar::cos(t132))
+            - S::constant(9.81);
+        let t150: S = t101 + S::constant(0.0125) * t137;
+        let t156: S = t9 * ::mpc_runtime::Scalar::sin(t150);
+        let t161: S = S::constant(2.0) * (t8 * ::mpc_runtime::Scalar::cos(t150))
+            - S::constant(9.81);
+        let t167: S = t101 + S::constant(0.025) * t137;
+        let t185: S = x[0]
+            + (t3 + t57 * S::constant(0.05)
+                + (t3
+                    + S::constant(2.0)
+                        * (t3 + t11 * S::constant(0.025)
+                            + (t3 + S::constant(0.025) * t40))))
+                * S::constant(0.004166666666666667)
+            + S::constant(0.004166666666666667)
+                * (t107 + S::constant(0.05) * t156
+                    + (t107
+                        + S::constant(2.0)
+                            * (t107 + S::constant(0.025) * t121
+                                + (t107 + S::constant(0.025) * t139))));
+        let t191: S = x[1]
+            + S::constant(0.004166666666666667)
+                * (t4 + S::constant(0.025) * t62
+                    + (t4
+                        + S::constant(2.0)
+                            * (t4 + t19 * S::constant(0.0125)
+                                + (t4 + S::constant(0.0125) * t45))))
+            + S::constant(0.004166666666666667)
+                * (t113 + S::constant(0.025) * t161
+                    + (t113
+                        + S::constant(2.0)
+                            * (t113 + S::constant(0.0125) * t126
+                                + (t113 + S::constant(0.0125) * t144))));
+        let t197: S = t101
+            + S::constant(0.004166666666666667)
+                * (t74 + t119 + (t119 + S::constant(2.0) * (t137 + t137)));
+        let t203: S = t107
+            + S::constant(0.004166666666666667)
+                * (S::constant(2.0) * (t9 * ::mpc_runtime::Scalar::sin(t167))
+                    + (S::constant(2.0) * t121
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t139 + S::constant(2.0) * t156)));
+        let t209: S = t113
+            + S::constant(0.004166666666666667)
+                * (S::constant(2.0) * (t8 * ::mpc_runtime::Scalar::cos(t167))
+                    - S::constant(9.81) + (t126 + S::constant(2.0) * (t144 + t161)));
         let t210: S = t118 + t119;
         [t185, t191, t197, t203, t209, t210]
     }
@@ -419,634 +319,309 @@ impl Quadrotor {
         u: &[S; 2usize],
         p: &[S; 0usize],
     ) -> ([S; 6usize], [S; 16usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t3: S = x[3usize];
-        let t4: S = x[4usize];
-        let t5: S = x[5usize];
-        let t6: S = u[0usize];
-        let t7: S = u[1usize];
+        let t2: S = x[2];
+        let t3: S = x[3];
+        let t4: S = x[4];
+        let t5: S = x[5];
+        let t6: S = u[0];
+        let t7: S = u[1];
         let t8: S = t6 + t7;
         let t9: S = -t8;
         let t10: S = ::mpc_runtime::Scalar::sin(t2);
         let t11: S = t9 * t10;
-        let t14: S = t11 * <S as ::mpc_runtime::Scalar>::constant(2.0);
         let t15: S = ::mpc_runtime::Scalar::cos(t2);
-        let t16: S = t8 * t15;
-        let t17: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t16;
-        let t19: S = t17 - <S as ::mpc_runtime::Scalar>::constant(9.81);
-        let t21: S = t6 - t7;
-        let t22: S = <S as ::mpc_runtime::Scalar>::constant(0.15) * t21;
-        let t24: S = t22 / <S as ::mpc_runtime::Scalar>::constant(0.004);
-        let t30: S = t5 * <S as ::mpc_runtime::Scalar>::constant(0.0125);
-        let t31: S = t2 + t30;
-        let t33: S = t11 * <S as ::mpc_runtime::Scalar>::constant(0.025);
-        let t34: S = t3 + t33;
-        let t35: S = t19 * <S as ::mpc_runtime::Scalar>::constant(0.0125);
-        let t36: S = t4 + t35;
-        let t37: S = t24 * <S as ::mpc_runtime::Scalar>::constant(0.0125);
+        let t19: S = S::constant(2.0) * (t8 * t15) - S::constant(9.81);
+        let t24: S = S::constant(0.15) * (t6 - t7) / S::constant(0.004);
+        let t31: S = t2 + t5 * S::constant(0.0125);
+        let t37: S = t24 * S::constant(0.0125);
         let t38: S = t5 + t37;
         let t39: S = ::mpc_runtime::Scalar::sin(t31);
         let t40: S = t9 * t39;
-        let t41: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t40;
         let t42: S = ::mpc_runtime::Scalar::cos(t31);
-        let t43: S = t8 * t42;
-        let t44: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t43;
-        let t45: S = t44 - <S as ::mpc_runtime::Scalar>::constant(9.81);
-        let t50: S = <S as ::mpc_runtime::Scalar>::constant(0.0125) * t38;
-        let t51: S = t2 + t50;
-        let t52: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t40;
-        let t53: S = t3 + t52;
-        let t54: S = <S as ::mpc_runtime::Scalar>::constant(0.0125) * t45;
-        let t55: S = t4 + t54;
+        let t45: S = S::constant(2.0) * (t8 * t42) - S::constant(9.81);
+        let t51: S = t2 + S::constant(0.0125) * t38;
         let t56: S = ::mpc_runtime::Scalar::sin(t51);
         let t57: S = t9 * t56;
-        let t58: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t57;
         let t59: S = ::mpc_runtime::Scalar::cos(t51);
-        let t60: S = t8 * t59;
-        let t61: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t60;
-        let t62: S = t61 - <S as ::mpc_runtime::Scalar>::constant(9.81);
-        let t67: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t38;
-        let t68: S = t2 + t67;
-        let t70: S = t57 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t71: S = t3 + t70;
-        let t72: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t62;
-        let t73: S = t4 + t72;
-        let t74: S = t24 * <S as ::mpc_runtime::Scalar>::constant(0.025);
-        let t75: S = t5 + t74;
+        let t62: S = S::constant(2.0) * (t8 * t59) - S::constant(9.81);
+        let t68: S = t2 + S::constant(0.025) * t38;
+        let t74: S = t24 * S::constant(0.025);
         let t76: S = ::mpc_runtime::Scalar::sin(t68);
-        let t77: S = t9 * t76;
-        let t78: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t77;
         let t79: S = ::mpc_runtime::Scalar::cos(t68);
-        let t80: S = t8 * t79;
-        let t81: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t80;
-        let t82: S = t81 - <S as ::mpc_runtime::Scalar>::constant(9.81);
-        let t83: S = t34 + t53;
-        let t84: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t83;
-        let t85: S = t3 + t84;
-        let t86: S = t71 + t85;
-        let t88: S = t86 * <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667);
-        let t89: S = t0 + t88;
-        let t90: S = t36 + t55;
-        let t91: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t90;
-        let t92: S = t4 + t91;
-        let t93: S = t73 + t92;
-        let t94: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667) * t93;
-        let t95: S = t1 + t94;
-        let t96: S = t38 + t38;
-        let t97: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t96;
-        let t98: S = t5 + t97;
-        let t99: S = t75 + t98;
-        let t100: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667) * t99;
-        let t101: S = t2 + t100;
-        let t102: S = t41 + t58;
-        let t103: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t102;
-        let t104: S = t14 + t103;
-        let t105: S = t78 + t104;
-        let t106: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t105;
-        let t107: S = t3 + t106;
-        let t108: S = t45 + t62;
-        let t109: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t108;
-        let t110: S = t19 + t109;
-        let t111: S = t82 + t110;
-        let t112: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t111;
-        let t113: S = t4 + t112;
-        let t114: S = t24 + t24;
-        let t115: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t114;
-        let t116: S = t24 + t115;
-        let t117: S = t24 + t116;
-        let t118: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t117;
+        let t101: S = t2
+            + S::constant(0.004166666666666667)
+                * (t5 + t74 + (t5 + S::constant(2.0) * (t38 + t38)));
+        let t107: S = t3
+            + S::constant(0.004166666666666667)
+                * (S::constant(2.0) * (t9 * t76)
+                    + (t11 * S::constant(2.0)
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t40 + S::constant(2.0) * t57)));
+        let t113: S = t4
+            + S::constant(0.004166666666666667)
+                * (S::constant(2.0) * (t8 * t79) - S::constant(9.81)
+                    + (t19 + S::constant(2.0) * (t45 + t62)));
+        let t118: S = S::constant(0.004166666666666667)
+            * (t24 + (t24 + S::constant(2.0) * (t24 + t24)));
         let t119: S = t5 + t118;
         let t120: S = ::mpc_runtime::Scalar::sin(t101);
         let t121: S = t9 * t120;
-        let t122: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t121;
         let t123: S = ::mpc_runtime::Scalar::cos(t101);
-        let t124: S = t8 * t123;
-        let t125: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t124;
-        let t126: S = t125 - <S as ::mpc_runtime::Scalar>::constant(9.81);
-        let t131: S = <S as ::mpc_runtime::Scalar>::constant(0.0125) * t119;
-        let t132: S = t101 + t131;
-        let t133: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t121;
-        let t134: S = t107 + t133;
-        let t135: S = <S as ::mpc_runtime::Scalar>::constant(0.0125) * t126;
-        let t136: S = t113 + t135;
+        let t126: S = S::constant(2.0) * (t8 * t123) - S::constant(9.81);
+        let t132: S = t101 + S::constant(0.0125) * t119;
         let t137: S = t37 + t119;
         let t138: S = ::mpc_runtime::Scalar::sin(t132);
         let t139: S = t9 * t138;
-        let t140: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t139;
         let t141: S = ::mpc_runtime::Scalar::cos(t132);
-        let t142: S = t8 * t141;
-        let t143: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t142;
-        let t144: S = t143 - <S as ::mpc_runtime::Scalar>::constant(9.81);
-        let t149: S = <S as ::mpc_runtime::Scalar>::constant(0.0125) * t137;
-        let t150: S = t101 + t149;
-        let t151: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t139;
-        let t152: S = t107 + t151;
-        let t153: S = <S as ::mpc_runtime::Scalar>::constant(0.0125) * t144;
-        let t154: S = t113 + t153;
+        let t144: S = S::constant(2.0) * (t8 * t141) - S::constant(9.81);
+        let t150: S = t101 + S::constant(0.0125) * t137;
         let t155: S = ::mpc_runtime::Scalar::sin(t150);
         let t156: S = t9 * t155;
-        let t157: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t156;
         let t158: S = ::mpc_runtime::Scalar::cos(t150);
-        let t159: S = t8 * t158;
-        let t160: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t159;
-        let t161: S = t160 - <S as ::mpc_runtime::Scalar>::constant(9.81);
-        let t166: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t137;
-        let t167: S = t101 + t166;
-        let t168: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t156;
-        let t169: S = t107 + t168;
-        let t170: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t161;
-        let t171: S = t113 + t170;
-        let t172: S = t74 + t119;
+        let t161: S = S::constant(2.0) * (t8 * t158) - S::constant(9.81);
+        let t167: S = t101 + S::constant(0.025) * t137;
         let t173: S = ::mpc_runtime::Scalar::sin(t167);
-        let t174: S = t9 * t173;
-        let t175: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t174;
         let t176: S = ::mpc_runtime::Scalar::cos(t167);
-        let t177: S = t8 * t176;
-        let t178: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t177;
-        let t179: S = t178 - <S as ::mpc_runtime::Scalar>::constant(9.81);
-        let t180: S = t134 + t152;
-        let t181: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t180;
-        let t182: S = t107 + t181;
-        let t183: S = t169 + t182;
-        let t184: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t183;
-        let t185: S = t89 + t184;
-        let t186: S = t136 + t154;
-        let t187: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t186;
-        let t188: S = t113 + t187;
-        let t189: S = t171 + t188;
-        let t190: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t189;
-        let t191: S = t95 + t190;
-        let t192: S = t137 + t137;
-        let t193: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t192;
-        let t194: S = t119 + t193;
-        let t195: S = t172 + t194;
-        let t196: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t195;
-        let t197: S = t101 + t196;
-        let t198: S = t140 + t157;
-        let t199: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t198;
-        let t200: S = t122 + t199;
-        let t201: S = t175 + t200;
-        let t202: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t201;
-        let t203: S = t107 + t202;
-        let t204: S = t144 + t161;
-        let t205: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t204;
-        let t206: S = t126 + t205;
-        let t207: S = t179 + t206;
-        let t208: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t207;
-        let t209: S = t113 + t208;
+        let t185: S = x[0]
+            + (t3 + t57 * S::constant(0.05)
+                + (t3
+                    + S::constant(2.0)
+                        * (t3 + t11 * S::constant(0.025)
+                            + (t3 + S::constant(0.025) * t40))))
+                * S::constant(0.004166666666666667)
+            + S::constant(0.004166666666666667)
+                * (t107 + S::constant(0.05) * t156
+                    + (t107
+                        + S::constant(2.0)
+                            * (t107 + S::constant(0.025) * t121
+                                + (t107 + S::constant(0.025) * t139))));
+        let t191: S = x[1]
+            + S::constant(0.004166666666666667)
+                * (t4 + S::constant(0.025) * t62
+                    + (t4
+                        + S::constant(2.0)
+                            * (t4 + t19 * S::constant(0.0125)
+                                + (t4 + S::constant(0.0125) * t45))))
+            + S::constant(0.004166666666666667)
+                * (t113 + S::constant(0.025) * t161
+                    + (t113
+                        + S::constant(2.0)
+                            * (t113 + S::constant(0.0125) * t126
+                                + (t113 + S::constant(0.0125) * t144))));
+        let t197: S = t101
+            + S::constant(0.004166666666666667)
+                * (t74 + t119 + (t119 + S::constant(2.0) * (t137 + t137)));
+        let t203: S = t107
+            + S::constant(0.004166666666666667)
+                * (S::constant(2.0) * (t9 * t173)
+                    + (S::constant(2.0) * t121
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t139 + S::constant(2.0) * t156)));
+        let t209: S = t113
+            + S::constant(0.004166666666666667)
+                * (S::constant(2.0) * (t8 * t176) - S::constant(9.81)
+                    + (t126 + S::constant(2.0) * (t144 + t161)));
         let t210: S = t118 + t119;
         let t213: S = t9 * t15;
-        let t214: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t213;
         let t215: S = -t10;
         let t216: S = t8 * t215;
-        let t217: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t216;
-        let t218: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t213;
-        let t219: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t216;
         let t220: S = t9 * t42;
-        let t221: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t220;
         let t222: S = -t39;
         let t223: S = t8 * t222;
-        let t224: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t223;
-        let t228: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t220;
-        let t229: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t223;
         let t230: S = t9 * t59;
-        let t231: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t230;
         let t232: S = -t56;
         let t233: S = t8 * t232;
-        let t234: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t233;
-        let t238: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t230;
-        let t239: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t233;
-        let t240: S = t9 * t79;
-        let t241: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t240;
         let t242: S = -t76;
-        let t243: S = t8 * t242;
-        let t244: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t243;
-        let t245: S = t218 + t228;
-        let t246: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t245;
-        let t247: S = t238 + t246;
-        let t248: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t247;
-        let t249: S = t219 + t229;
-        let t250: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t249;
-        let t251: S = t239 + t250;
-        let t252: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t251;
-        let t253: S = t221 + t231;
-        let t254: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t253;
-        let t255: S = t214 + t254;
-        let t256: S = t241 + t255;
-        let t257: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t256;
-        let t258: S = t224 + t234;
-        let t259: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t258;
-        let t260: S = t217 + t259;
-        let t261: S = t244 + t260;
-        let t262: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t261;
+        let t257: S = S::constant(0.004166666666666667)
+            * (S::constant(2.0) * (t9 * t79)
+                + (S::constant(2.0) * t213
+                    + S::constant(2.0)
+                        * (S::constant(2.0) * t220 + S::constant(2.0) * t230)));
+        let t262: S = S::constant(0.004166666666666667)
+            * (S::constant(2.0) * (t8 * t242)
+                + (S::constant(2.0) * t216
+                    + S::constant(2.0)
+                        * (S::constant(2.0) * t223 + S::constant(2.0) * t233)));
         let t263: S = t9 * t123;
-        let t264: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t263;
         let t265: S = -t120;
         let t266: S = t8 * t265;
-        let t267: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t266;
-        let t273: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t263;
-        let t274: S = t257 + t273;
-        let t275: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t266;
-        let t276: S = t262 + t275;
         let t277: S = t9 * t141;
-        let t278: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t277;
         let t279: S = -t138;
         let t280: S = t8 * t279;
-        let t281: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t280;
-        let t286: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t277;
-        let t287: S = t257 + t286;
-        let t288: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t280;
-        let t289: S = t262 + t288;
         let t290: S = t9 * t158;
-        let t291: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t290;
         let t292: S = -t155;
         let t293: S = t8 * t292;
-        let t294: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t293;
-        let t299: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t290;
-        let t300: S = t257 + t299;
-        let t301: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t293;
-        let t302: S = t262 + t301;
-        let t303: S = t9 * t176;
-        let t304: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t303;
         let t305: S = -t173;
-        let t306: S = t8 * t305;
-        let t307: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t306;
-        let t308: S = t274 + t287;
-        let t309: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t308;
-        let t310: S = t257 + t309;
-        let t311: S = t300 + t310;
-        let t312: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t311;
-        let t313: S = t248 + t312;
-        let t314: S = t276 + t289;
-        let t315: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t314;
-        let t316: S = t262 + t315;
-        let t317: S = t302 + t316;
-        let t318: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t317;
-        let t319: S = t252 + t318;
-        let t320: S = t278 + t291;
-        let t321: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t320;
-        let t322: S = t264 + t321;
-        let t323: S = t304 + t322;
-        let t324: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t323;
-        let t325: S = t257 + t324;
-        let t326: S = t281 + t294;
-        let t327: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t326;
-        let t328: S = t267 + t327;
-        let t329: S = t307 + t328;
-        let t330: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t329;
-        let t331: S = t262 + t330;
-        let t336: S = <S as ::mpc_runtime::Scalar>::constant(0.0125) * t42;
-        let t337: S = t9 * t336;
-        let t338: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t337;
-        let t339: S = <S as ::mpc_runtime::Scalar>::constant(0.0125) * t222;
-        let t340: S = t8 * t339;
-        let t341: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t340;
-        let t344: S = <S as ::mpc_runtime::Scalar>::constant(0.0125) * t59;
-        let t345: S = t9 * t344;
-        let t346: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t345;
-        let t347: S = <S as ::mpc_runtime::Scalar>::constant(0.0125) * t232;
-        let t348: S = t8 * t347;
-        let t349: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t348;
-        let t352: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t345;
-        let t353: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t348;
-        let t354: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t79;
-        let t355: S = t9 * t354;
-        let t356: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t355;
-        let t357: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t242;
-        let t358: S = t8 * t357;
-        let t359: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t358;
-        let t360: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t337;
-        let t361: S = t352 + t360;
-        let t362: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t361;
-        let t363: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t340;
-        let t364: S = t353 + t363;
-        let t365: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t364;
-        let t366: S = t338 + t346;
-        let t367: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t366;
-        let t368: S = t356 + t367;
-        let t369: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t368;
-        let t370: S = t341 + t349;
-        let t371: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t370;
-        let t372: S = t359 + t371;
-        let t373: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t372;
-        let t374: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t123;
-        let t375: S = t9 * t374;
-        let t376: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t375;
-        let t377: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t265;
-        let t378: S = t8 * t377;
-        let t379: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t378;
-        let t384: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t375;
-        let t385: S = t369 + t384;
-        let t386: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t378;
-        let t387: S = t373 + t386;
-        let t388: S = t141
-            * <S as ::mpc_runtime::Scalar>::constant(0.037500000000000006);
-        let t389: S = t9 * t388;
-        let t390: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t389;
-        let t391: S = t279
-            * <S as ::mpc_runtime::Scalar>::constant(0.037500000000000006);
-        let t392: S = t8 * t391;
-        let t393: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t392;
-        let t398: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t389;
-        let t399: S = t369 + t398;
-        let t400: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t392;
-        let t401: S = t373 + t400;
-        let t402: S = t158
-            * <S as ::mpc_runtime::Scalar>::constant(0.037500000000000006);
-        let t403: S = t9 * t402;
-        let t404: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t403;
-        let t405: S = t292
-            * <S as ::mpc_runtime::Scalar>::constant(0.037500000000000006);
-        let t406: S = t8 * t405;
-        let t407: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t406;
-        let t412: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t403;
-        let t413: S = t369 + t412;
-        let t414: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t406;
-        let t415: S = t373 + t414;
-        let t416: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t176;
-        let t417: S = t9 * t416;
-        let t418: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t417;
-        let t419: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t305;
-        let t420: S = t8 * t419;
-        let t421: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t420;
-        let t422: S = t385 + t399;
-        let t423: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t422;
-        let t424: S = t369 + t423;
-        let t425: S = t413 + t424;
-        let t426: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t425;
-        let t427: S = t362 + t426;
-        let t428: S = t387 + t401;
-        let t429: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t428;
-        let t430: S = t373 + t429;
-        let t431: S = t415 + t430;
-        let t432: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t431;
-        let t433: S = t365 + t432;
-        let t434: S = t390 + t404;
-        let t435: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t434;
-        let t436: S = t376 + t435;
-        let t437: S = t418 + t436;
-        let t438: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t437;
-        let t439: S = t369 + t438;
-        let t440: S = t393 + t407;
-        let t441: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t440;
-        let t442: S = t379 + t441;
-        let t443: S = t421 + t442;
-        let t444: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t443;
-        let t445: S = t373 + t444;
-        let t447: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t215;
-        let t448: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t15;
-        let t450: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t215;
-        let t451: S = t15 * <S as ::mpc_runtime::Scalar>::constant(0.025);
-        let t453: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t222;
-        let t454: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t42;
-        let t458: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t222;
-        let t459: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t42;
-        let t460: S = t59 * <S as ::mpc_runtime::Scalar>::constant(0.005859375);
-        let t461: S = t9 * t460;
-        let t462: S = t461 - t56;
-        let t463: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t462;
-        let t464: S = t232 * <S as ::mpc_runtime::Scalar>::constant(0.005859375);
-        let t465: S = t8 * t464;
-        let t466: S = t59 + t465;
-        let t467: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t466;
-        let t471: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t462;
-        let t472: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t466;
-        let t474: S = t79 * <S as ::mpc_runtime::Scalar>::constant(0.01171875);
-        let t475: S = t9 * t474;
-        let t476: S = t475 - t76;
-        let t477: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t476;
-        let t478: S = t242 * <S as ::mpc_runtime::Scalar>::constant(0.01171875);
-        let t479: S = t8 * t478;
-        let t480: S = t79 + t479;
-        let t481: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t480;
-        let t482: S = t450 + t458;
-        let t483: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t482;
-        let t484: S = t471 + t483;
-        let t485: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t484;
-        let t486: S = t451 + t459;
-        let t487: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t486;
-        let t488: S = t472 + t487;
-        let t489: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t488;
-        let t492: S = t453 + t463;
-        let t493: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t492;
-        let t494: S = t447 + t493;
-        let t495: S = t477 + t494;
-        let t496: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t495;
-        let t497: S = t454 + t467;
-        let t498: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t497;
-        let t499: S = t448 + t498;
-        let t500: S = t481 + t499;
-        let t501: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t500;
-        let t506: S = t123 * <S as ::mpc_runtime::Scalar>::constant(0.01171875);
-        let t507: S = t9 * t506;
-        let t508: S = t507 - t120;
-        let t509: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t508;
-        let t510: S = t265 * <S as ::mpc_runtime::Scalar>::constant(0.01171875);
-        let t511: S = t8 * t510;
-        let t512: S = t123 + t511;
-        let t513: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t512;
-        let t519: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t508;
-        let t520: S = t496 + t519;
-        let t521: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t512;
-        let t522: S = t501 + t521;
-        let t524: S = t141 * <S as ::mpc_runtime::Scalar>::constant(0.0234375);
-        let t525: S = t9 * t524;
-        let t526: S = t525 - t138;
-        let t527: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t526;
-        let t528: S = t279 * <S as ::mpc_runtime::Scalar>::constant(0.0234375);
-        let t529: S = t8 * t528;
-        let t530: S = t141 + t529;
-        let t531: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t530;
-        let t538: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t526;
-        let t539: S = t496 + t538;
-        let t540: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t530;
-        let t541: S = t501 + t540;
-        let t542: S = t158 * <S as ::mpc_runtime::Scalar>::constant(0.029296875);
-        let t543: S = t9 * t542;
-        let t544: S = t543 - t155;
-        let t545: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t544;
-        let t546: S = t292 * <S as ::mpc_runtime::Scalar>::constant(0.029296875);
-        let t547: S = t8 * t546;
-        let t548: S = t158 + t547;
-        let t549: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t548;
-        let t556: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t544;
-        let t557: S = t496 + t556;
-        let t558: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t548;
-        let t559: S = t501 + t558;
-        let t560: S = t176 * <S as ::mpc_runtime::Scalar>::constant(0.046875);
-        let t561: S = t9 * t560;
-        let t562: S = t561 - t173;
-        let t563: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t562;
-        let t564: S = t305 * <S as ::mpc_runtime::Scalar>::constant(0.046875);
-        let t565: S = t8 * t564;
-        let t566: S = t176 + t565;
-        let t567: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t566;
-        let t568: S = t520 + t539;
-        let t569: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t568;
-        let t570: S = t496 + t569;
-        let t571: S = t557 + t570;
-        let t572: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t571;
-        let t573: S = t485 + t572;
-        let t574: S = t522 + t541;
-        let t575: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t574;
-        let t576: S = t501 + t575;
-        let t577: S = t559 + t576;
-        let t578: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t577;
-        let t579: S = t489 + t578;
-        let t583: S = t527 + t545;
-        let t584: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t583;
-        let t585: S = t509 + t584;
-        let t586: S = t563 + t585;
-        let t587: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t586;
-        let t588: S = t496 + t587;
-        let t589: S = t531 + t549;
-        let t590: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t589;
-        let t591: S = t513 + t590;
-        let t592: S = t567 + t591;
-        let t593: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t592;
-        let t594: S = t501 + t593;
-        let t599: S = t59 * <S as ::mpc_runtime::Scalar>::constant(-0.005859375);
-        let t600: S = t9 * t599;
-        let t601: S = t600 - t56;
-        let t602: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t601;
-        let t603: S = t232 * <S as ::mpc_runtime::Scalar>::constant(-0.005859375);
-        let t604: S = t8 * t603;
-        let t605: S = t59 + t604;
-        let t606: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t605;
-        let t608: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t601;
-        let t609: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t605;
-        let t611: S = t79 * <S as ::mpc_runtime::Scalar>::constant(-0.01171875);
-        let t612: S = t9 * t611;
-        let t613: S = t612 - t76;
-        let t614: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t613;
-        let t615: S = t242 * <S as ::mpc_runtime::Scalar>::constant(-0.01171875);
-        let t616: S = t8 * t615;
-        let t617: S = t79 + t616;
-        let t618: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t617;
-        let t619: S = t483 + t608;
-        let t620: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t619;
-        let t621: S = t487 + t609;
-        let t622: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t621;
-        let t625: S = t453 + t602;
-        let t626: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t625;
-        let t627: S = t447 + t626;
-        let t628: S = t614 + t627;
-        let t629: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t628;
-        let t630: S = t454 + t606;
-        let t631: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t630;
-        let t632: S = t448 + t631;
-        let t633: S = t618 + t632;
-        let t634: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t633;
-        let t639: S = t123 * <S as ::mpc_runtime::Scalar>::constant(-0.01171875);
-        let t640: S = t9 * t639;
-        let t641: S = t640 - t120;
-        let t642: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t641;
-        let t643: S = t265 * <S as ::mpc_runtime::Scalar>::constant(-0.01171875);
-        let t644: S = t8 * t643;
-        let t645: S = t123 + t644;
-        let t646: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t645;
-        let t652: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t641;
-        let t653: S = t629 + t652;
-        let t654: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t645;
-        let t655: S = t634 + t654;
-        let t657: S = t141 * <S as ::mpc_runtime::Scalar>::constant(-0.0234375);
-        let t658: S = t9 * t657;
-        let t659: S = t658 - t138;
-        let t660: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t659;
-        let t661: S = t279 * <S as ::mpc_runtime::Scalar>::constant(-0.0234375);
-        let t662: S = t8 * t661;
-        let t663: S = t141 + t662;
-        let t664: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t663;
-        let t671: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t659;
-        let t672: S = t629 + t671;
-        let t673: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t663;
-        let t674: S = t634 + t673;
-        let t675: S = t158 * <S as ::mpc_runtime::Scalar>::constant(-0.029296875);
-        let t676: S = t9 * t675;
-        let t677: S = t676 - t155;
-        let t678: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t677;
-        let t679: S = t292 * <S as ::mpc_runtime::Scalar>::constant(-0.029296875);
-        let t680: S = t8 * t679;
-        let t681: S = t158 + t680;
-        let t682: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t681;
-        let t689: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t677;
-        let t690: S = t629 + t689;
-        let t691: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t681;
-        let t692: S = t634 + t691;
-        let t693: S = t176 * <S as ::mpc_runtime::Scalar>::constant(-0.046875);
-        let t694: S = t9 * t693;
-        let t695: S = t694 - t173;
-        let t696: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t695;
-        let t697: S = t305 * <S as ::mpc_runtime::Scalar>::constant(-0.046875);
-        let t698: S = t8 * t697;
-        let t699: S = t176 + t698;
-        let t700: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t699;
-        let t701: S = t653 + t672;
-        let t702: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t701;
-        let t703: S = t629 + t702;
-        let t704: S = t690 + t703;
-        let t705: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t704;
-        let t706: S = t620 + t705;
-        let t707: S = t655 + t674;
-        let t708: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t707;
-        let t709: S = t634 + t708;
-        let t710: S = t692 + t709;
-        let t711: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t710;
-        let t712: S = t622 + t711;
-        let t716: S = t660 + t678;
-        let t717: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t716;
-        let t718: S = t642 + t717;
-        let t719: S = t696 + t718;
-        let t720: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t719;
-        let t721: S = t629 + t720;
-        let t722: S = t664 + t682;
-        let t723: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t722;
-        let t724: S = t646 + t723;
-        let t725: S = t700 + t724;
-        let t726: S = <S as ::mpc_runtime::Scalar>::constant(0.004166666666666667)
-            * t725;
-        let t727: S = t634 + t726;
+        let t313: S = S::constant(0.004166666666666667)
+            * (S::constant(0.05) * t230
+                + S::constant(2.0)
+                    * (S::constant(0.025) * t213 + S::constant(0.025) * t220))
+            + S::constant(0.004166666666666667)
+                * (t257 + S::constant(0.05) * t290
+                    + (t257
+                        + S::constant(2.0)
+                            * (t257 + S::constant(0.025) * t263
+                                + (t257 + S::constant(0.025) * t277))));
+        let t319: S = S::constant(0.004166666666666667)
+            * (S::constant(0.05) * t233
+                + S::constant(2.0)
+                    * (S::constant(0.025) * t216 + S::constant(0.025) * t223))
+            + S::constant(0.004166666666666667)
+                * (t262 + S::constant(0.05) * t293
+                    + (t262
+                        + S::constant(2.0)
+                            * (t262 + S::constant(0.025) * t266
+                                + (t262 + S::constant(0.025) * t280))));
+        let t325: S = t257
+            + S::constant(0.004166666666666667)
+                * (S::constant(2.0) * (t9 * t176)
+                    + (S::constant(2.0) * t263
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t277 + S::constant(2.0) * t290)));
+        let t331: S = t262
+            + S::constant(0.004166666666666667)
+                * (S::constant(2.0) * (t8 * t305)
+                    + (S::constant(2.0) * t266
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t280 + S::constant(2.0) * t293)));
+        let t337: S = t9 * (S::constant(0.0125) * t42);
+        let t340: S = t8 * (S::constant(0.0125) * t222);
+        let t345: S = t9 * (S::constant(0.0125) * t59);
+        let t348: S = t8 * (S::constant(0.0125) * t232);
+        let t369: S = S::constant(0.004166666666666667)
+            * (S::constant(2.0) * (t9 * (S::constant(0.025) * t79))
+                + S::constant(2.0)
+                    * (S::constant(2.0) * t337 + S::constant(2.0) * t345));
+        let t373: S = S::constant(0.004166666666666667)
+            * (S::constant(2.0) * (t8 * (S::constant(0.025) * t242))
+                + S::constant(2.0)
+                    * (S::constant(2.0) * t340 + S::constant(2.0) * t348));
+        let t375: S = t9 * (S::constant(0.025) * t123);
+        let t378: S = t8 * (S::constant(0.025) * t265);
+        let t389: S = t9 * (t141 * S::constant(0.037500000000000006));
+        let t392: S = t8 * (t279 * S::constant(0.037500000000000006));
+        let t403: S = t9 * (t158 * S::constant(0.037500000000000006));
+        let t406: S = t8 * (t292 * S::constant(0.037500000000000006));
+        let t427: S = S::constant(0.004166666666666667)
+            * (S::constant(0.05) * t345 + S::constant(0.05) * t337)
+            + S::constant(0.004166666666666667)
+                * (t369 + S::constant(0.05) * t403
+                    + (t369
+                        + S::constant(2.0)
+                            * (t369 + S::constant(0.025) * t375
+                                + (t369 + S::constant(0.025) * t389))));
+        let t433: S = S::constant(0.004166666666666667)
+            * (S::constant(0.05) * t348 + S::constant(0.05) * t340)
+            + S::constant(0.004166666666666667)
+                * (t373 + S::constant(0.05) * t406
+                    + (t373
+                        + S::constant(2.0)
+                            * (t373 + S::constant(0.025) * t378
+                                + (t373 + S::constant(0.025) * t392))));
+        let t439: S = t369
+            + S::constant(0.004166666666666667)
+                * (S::constant(2.0) * (t9 * (S::constant(0.05) * t176))
+                    + (S::constant(2.0) * t375
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t389 + S::constant(2.0) * t403)));
+        let t445: S = t373
+            + S::constant(0.004166666666666667)
+                * (S::constant(2.0) * (t8 * (S::constant(0.05) * t305))
+                    + (S::constant(2.0) * t378
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t392 + S::constant(2.0) * t406)));
+        let t447: S = S::constant(2.0) * t215;
+        let t448: S = S::constant(2.0) * t15;
+        let t453: S = S::constant(2.0) * t222;
+        let t454: S = S::constant(2.0) * t42;
+        let t462: S = t9 * (t59 * S::constant(0.005859375)) - t56;
+        let t466: S = t59 + t8 * (t232 * S::constant(0.005859375));
+        let t483: S = S::constant(2.0)
+            * (S::constant(0.025) * t215 + S::constant(0.025) * t222);
+        let t487: S = S::constant(2.0)
+            * (t15 * S::constant(0.025) + S::constant(0.025) * t42);
+        let t496: S = S::constant(0.004166666666666667)
+            * (S::constant(2.0) * (t9 * (t79 * S::constant(0.01171875)) - t76)
+                + (t447 + S::constant(2.0) * (t453 + S::constant(2.0) * t462)));
+        let t501: S = S::constant(0.004166666666666667)
+            * (S::constant(2.0) * (t79 + t8 * (t242 * S::constant(0.01171875)))
+                + (t448 + S::constant(2.0) * (t454 + S::constant(2.0) * t466)));
+        let t508: S = t9 * (t123 * S::constant(0.01171875)) - t120;
+        let t512: S = t123 + t8 * (t265 * S::constant(0.01171875));
+        let t526: S = t9 * (t141 * S::constant(0.0234375)) - t138;
+        let t530: S = t141 + t8 * (t279 * S::constant(0.0234375));
+        let t544: S = t9 * (t158 * S::constant(0.029296875)) - t155;
+        let t548: S = t158 + t8 * (t292 * S::constant(0.029296875));
+        let t573: S = S::constant(0.004166666666666667)
+            * (S::constant(0.05) * t462 + t483)
+            + S::constant(0.004166666666666667)
+                * (t496 + S::constant(0.05) * t544
+                    + (t496
+                        + S::constant(2.0)
+                            * (t496 + S::constant(0.025) * t508
+                                + (t496 + S::constant(0.025) * t526))));
+        let t579: S = S::constant(0.004166666666666667)
+            * (S::constant(0.05) * t466 + t487)
+            + S::constant(0.004166666666666667)
+                * (t501 + S::constant(0.05) * t548
+                    + (t501
+                        + S::constant(2.0)
+                            * (t501 + S::constant(0.025) * t512
+                                + (t501 + S::constant(0.025) * t530))));
+        let t588: S = t496
+            + S::constant(0.004166666666666667)
+                * (S::constant(2.0) * (t9 * (t176 * S::constant(0.046875)) - t173)
+                    + (S::constant(2.0) * t508
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t526 + S::constant(2.0) * t544)));
+        let t594: S = t501
+            + S::constant(0.004166666666666667)
+                * (S::constant(2.0) * (t176 + t8 * (t305 * S::constant(0.046875)))
+                    + (S::constant(2.0) * t512
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t530 + S::constant(2.0) * t548)));
+        let t601: S = t9 * (t59 * S::constant(-0.005859375)) - t56;
+        let t605: S = t59 + t8 * (t232 * S::constant(-0.005859375));
+        let t629: S = S::constant(0.004166666666666667)
+            * (S::constant(2.0) * (t9 * (t79 * S::constant(-0.01171875)) - t76)
+                + (t447 + S::constant(2.0) * (t453 + S::constant(2.0) * t601)));
+        let t634: S = S::constant(0.004166666666666667)
+            * (S::constant(2.0) * (t79 + t8 * (t242 * S::constant(-0.01171875)))
+                + (t448 + S::constant(2.0) * (t454 + S::constant(2.0) * t605)));
+        let t641: S = t9 * (t123 * S::constant(-0.01171875)) - t120;
+        let t645: S = t123 + t8 * (t265 * S::constant(-0.01171875));
+        let t659: S = t9 * (t141 * S::constant(-0.0234375)) - t138;
+        let t663: S = t141 + t8 * (t279 * S::constant(-0.0234375));
+        let t677: S = t9 * (t158 * S::constant(-0.029296875)) - t155;
+        let t681: S = t158 + t8 * (t292 * S::constant(-0.029296875));
+        let t706: S = S::constant(0.004166666666666667)
+            * (t483 + S::constant(0.05) * t601)
+            + S::constant(0.004166666666666667)
+                * (t629 + S::constant(0.05) * t677
+                    + (t629
+                        + S::constant(2.0)
+                            * (t629 + S::constant(0.025) * t641
+                                + (t629 + S::constant(0.025) * t659))));
+        let t712: S = S::constant(0.004166666666666667)
+            * (t487 + S::constant(0.05) * t605)
+            + S::constant(0.004166666666666667)
+                * (t634 + S::constant(0.05) * t681
+                    + (t634
+                        + S::constant(2.0)
+                            * (t634 + S::constant(0.025) * t645
+                                + (t634 + S::constant(0.025) * t663))));
+        let t721: S = t629
+            + S::constant(0.004166666666666667)
+                * (S::constant(2.0) * (t9 * (t176 * S::constant(-0.046875)) - t173)
+                    + (S::constant(2.0) * t641
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t659 + S::constant(2.0) * t677)));
+        let t727: S = t634
+            + S::constant(0.004166666666666667)
+                * (S::constant(2.0) * (t176 + t8 * (t305 * S::constant(-0.046875)))
+                    + (S::constant(2.0) * t645
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t663 + S::constant(2.0) * t681)));
         (
             [t185, t191, t197, t203, t209, t210],
             [
@@ -1076,12 +651,12 @@ impl Quadrotor {
         x: &[S; 6usize],
         p: &[S; 0usize],
     ) -> ([S; 6usize], [S; 0usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t3: S = x[3usize];
-        let t4: S = x[4usize];
-        let t5: S = x[5usize];
+        let t0: S = x[0];
+        let t1: S = x[1];
+        let t2: S = x[2];
+        let t3: S = x[3];
+        let t4: S = x[4];
+        let t5: S = x[5];
         ([t0, t1, t2, t3, t4, t5], [])
     }
     /// The observed quantities alone (what the objective needs).
@@ -1091,12 +666,12 @@ impl Quadrotor {
         x: &[S; 6usize],
         p: &[S; 0usize],
     ) -> [S; 6usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t3: S = x[3usize];
-        let t4: S = x[4usize];
-        let t5: S = x[5usize];
+        let t0: S = x[0];
+        let t1: S = x[1];
+        let t2: S = x[2];
+        let t3: S = x[3];
+        let t4: S = x[4];
+        let t5: S = x[5];
         [t0, t1, t2, t3, t4, t5]
     }
 }
@@ -1213,17 +788,17 @@ for QuadrotorKernels<T> {
     fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 46usize, 40usize>) {
         for k in 0..20usize {
             let (v, r) = (6usize + 0usize + k, 0usize + k);
-            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(2.0);
-            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(100.0);
+            qp.h[v][v] = T::constant(2.0);
+            qp.g[v] = T::constant(100.0);
             qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
+            qp.a[r][v] = T::constant(1.0);
         }
         for k in 0..20usize {
             let (v, r) = (6usize + 20usize + k, 20usize + k);
-            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(2.0);
-            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(100.0);
+            qp.h[v][v] = T::constant(2.0);
+            qp.g[v] = T::constant(100.0);
             qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(-1.0);
+            qp.a[r][v] = T::constant(-1.0);
         }
     }
     fn check(
@@ -1275,30 +850,26 @@ for QuadrotorKernels<T> {
             finite_model = finite_model & finite(&next) & finite(&obs)
                 & finite(&obs_jac);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(20.0) * e * e;
+            cost += T::constant(20.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(20.0) * e * e;
+            cost += T::constant(20.0) * e * e;
             let e = obs[2usize] - reference.track[k][2usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(1.0) * e * e;
-            let v = <T as ::mpc_runtime::Scalar>::constant(-0.6) - obs[2usize];
+            cost += T::constant(1.0) * e * e;
+            let v = T::constant(-0.6) - obs[2usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
             }
-            let v = obs[2usize] - <T as ::mpc_runtime::Scalar>::constant(0.6);
+            let v = obs[2usize] - T::constant(0.6);
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
             }
             if k == 19usize {
                 let e = obs[3usize] - reference.track[k][3usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+                cost += T::constant(5.0) * e * e;
                 let e = obs[4usize] - reference.track[k][4usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+                cost += T::constant(5.0) * e * e;
                 let e = obs[5usize] - reference.track[k][5usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(1.0) * e * e;
+                cost += T::constant(1.0) * e * e;
             }
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
@@ -1308,17 +879,13 @@ for QuadrotorKernels<T> {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.05) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.05) * e * e + T::constant(0.0) * d * d;
         }
         for j in 0..3usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.05) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.05) * e * e + T::constant(0.0) * d * d;
         }
         if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -1335,28 +902,14 @@ for QuadrotorKernels<T> {
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         {
-            let c0: T = moves[0usize][0usize];
-            let c1: T = moves[0usize][1usize];
-            let c2: T = moves[1usize][0usize];
-            let c3: T = moves[1usize][1usize];
-            let c4: T = moves[2usize][0usize];
-            let c5: T = moves[2usize][1usize];
-            let c6: T = uref[0usize];
-            let c7: T = uref[1usize];
-            let c13: T = c6 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c14: T = c7 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c15: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-            let c16: T = c13 + c15;
-            let c17: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-            let c18: T = c14 + c17;
-            let c19: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-            let c20: T = c13 + c19;
-            let c21: T = c3 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-            let c22: T = c14 + c21;
-            let c23: T = c4 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-            let c24: T = c13 + c23;
-            let c25: T = c5 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-            let c26: T = c14 + c25;
+            let c13: T = uref[0] * T::constant(-0.1);
+            let c14: T = uref[1] * T::constant(-0.1);
+            let c16: T = c13 + moves[0][0] * T::constant(0.1);
+            let c18: T = c14 + moves[0][1] * T::constant(0.1);
+            let c20: T = c13 + moves[1][0] * T::constant(0.1);
+            let c22: T = c14 + moves[1][1] * T::constant(0.1);
+            let c24: T = c13 + moves[2][0] * T::constant(0.1);
+            let c26: T = c14 + moves[2][1] * T::constant(0.1);
             self.gsum[0usize] = c16;
             self.gsum[1usize] = c18;
             self.gsum[2usize] = c20;
@@ -1364,535 +917,191 @@ for QuadrotorKernels<T> {
             self.gsum[4usize] = c24;
             self.gsum[5usize] = c26;
         }
-        self.hsum[0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.1);
-        self.hsum[1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.1);
-        self.hsum[2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.1);
-        self.hsum[3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[3usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.1);
-        self.hsum[4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[4usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[4usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.1);
-        self.hsum[5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[5usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[5usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[5usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(0.1);
+        self.hsum[0usize][0usize] = T::constant(0.1);
+        self.hsum[1usize][0usize] = T::constant(0.0);
+        self.hsum[1usize][1usize] = T::constant(0.1);
+        self.hsum[2usize][0usize] = T::constant(0.0);
+        self.hsum[2usize][1usize] = T::constant(0.0);
+        self.hsum[2usize][2usize] = T::constant(0.1);
+        self.hsum[3usize][0usize] = T::constant(0.0);
+        self.hsum[3usize][1usize] = T::constant(0.0);
+        self.hsum[3usize][2usize] = T::constant(0.0);
+        self.hsum[3usize][3usize] = T::constant(0.1);
+        self.hsum[4usize][0usize] = T::constant(0.0);
+        self.hsum[4usize][1usize] = T::constant(0.0);
+        self.hsum[4usize][2usize] = T::constant(0.0);
+        self.hsum[4usize][3usize] = T::constant(0.0);
+        self.hsum[4usize][4usize] = T::constant(0.1);
+        self.hsum[5usize][0usize] = T::constant(0.0);
+        self.hsum[5usize][1usize] = T::constant(0.0);
+        self.hsum[5usize][2usize] = T::constant(0.0);
+        self.hsum[5usize][3usize] = T::constant(0.0);
+        self.hsum[5usize][4usize] = T::constant(0.0);
+        self.hsum[5usize][5usize] = T::constant(0.1);
         self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize];
         for k in 0..19usize {
             {
-                let c0: T = moves[0usize][0usize];
-                let c1: T = moves[0usize][1usize];
-                let c2: T = moves[1usize][0usize];
-                let c3: T = moves[1usize][1usize];
-                let c4: T = moves[2usize][0usize];
-                let c5: T = moves[2usize][1usize];
-                let c7: T = self.sens[0usize][0usize];
-                let c8: T = self.sens[0usize][1usize];
-                let c9: T = self.sens[0usize][2usize];
-                let c10: T = self.sens[0usize][3usize];
-                let c11: T = self.sens[0usize][4usize];
-                let c12: T = self.sens[0usize][5usize];
-                let c13: T = self.sens[1usize][0usize];
-                let c14: T = self.sens[1usize][1usize];
-                let c15: T = self.sens[1usize][2usize];
-                let c16: T = self.sens[1usize][3usize];
-                let c17: T = self.sens[1usize][4usize];
-                let c18: T = self.sens[1usize][5usize];
-                let c19: T = self.sens[2usize][0usize];
-                let c20: T = self.sens[2usize][1usize];
-                let c21: T = self.sens[2usize][2usize];
-                let c22: T = self.sens[2usize][3usize];
-                let c23: T = self.sens[2usize][4usize];
-                let c24: T = self.sens[2usize][5usize];
-                let c25: T = self.sens[3usize][0usize];
-                let c26: T = self.sens[3usize][1usize];
-                let c27: T = self.sens[3usize][2usize];
-                let c28: T = self.sens[3usize][3usize];
-                let c29: T = self.sens[3usize][4usize];
-                let c30: T = self.sens[3usize][5usize];
-                let c31: T = self.sens[4usize][0usize];
-                let c32: T = self.sens[4usize][1usize];
-                let c33: T = self.sens[4usize][2usize];
-                let c34: T = self.sens[4usize][3usize];
-                let c35: T = self.sens[4usize][4usize];
-                let c36: T = self.sens[4usize][5usize];
-                let c37: T = self.sens[5usize][0usize];
-                let c38: T = self.sens[5usize][1usize];
-                let c39: T = self.sens[5usize][2usize];
-                let c40: T = self.sens[5usize][3usize];
-                let c41: T = self.sens[5usize][4usize];
-                let c42: T = self.sens[5usize][5usize];
-                let c43: T = self.hsum[0usize][0usize];
-                let c44: T = self.hsum[1usize][0usize];
-                let c45: T = self.hsum[1usize][1usize];
-                let c46: T = self.hsum[2usize][0usize];
-                let c47: T = self.hsum[2usize][1usize];
-                let c48: T = self.hsum[2usize][2usize];
-                let c49: T = self.hsum[3usize][0usize];
-                let c50: T = self.hsum[3usize][1usize];
-                let c51: T = self.hsum[3usize][2usize];
-                let c52: T = self.hsum[3usize][3usize];
-                let c53: T = self.hsum[4usize][0usize];
-                let c54: T = self.hsum[4usize][1usize];
-                let c55: T = self.hsum[4usize][2usize];
-                let c56: T = self.hsum[4usize][3usize];
-                let c57: T = self.hsum[4usize][4usize];
-                let c58: T = self.hsum[5usize][0usize];
-                let c59: T = self.hsum[5usize][1usize];
-                let c60: T = self.hsum[5usize][2usize];
-                let c61: T = self.hsum[5usize][3usize];
-                let c62: T = self.hsum[5usize][4usize];
-                let c63: T = self.hsum[5usize][5usize];
-                let c64: T = self.gsum[0usize];
-                let c65: T = self.gsum[1usize];
-                let c66: T = self.gsum[2usize];
-                let c67: T = self.gsum[3usize];
-                let c68: T = self.gsum[4usize];
-                let c69: T = self.gsum[5usize];
-                let c70: T = if k.min(2usize) == 0usize {
+                let c19: T = self.sens[2][0];
+                let c20: T = self.sens[2][1];
+                let c21: T = self.sens[2][2];
+                let c22: T = self.sens[2][3];
+                let c23: T = self.sens[2][4];
+                let c24: T = self.sens[2][5];
+                let c25: T = self.sens[3][0];
+                let c26: T = self.sens[3][1];
+                let c27: T = self.sens[3][2];
+                let c28: T = self.sens[3][3];
+                let c29: T = self.sens[3][4];
+                let c30: T = self.sens[3][5];
+                let c31: T = self.sens[4][0];
+                let c32: T = self.sens[4][1];
+                let c33: T = self.sens[4][2];
+                let c34: T = self.sens[4][3];
+                let c35: T = self.sens[4][4];
+                let c36: T = self.sens[4][5];
+                let c37: T = self.sens[5][0];
+                let c38: T = self.sens[5][1];
+                let c39: T = self.sens[5][2];
+                let c40: T = self.sens[5][3];
+                let c41: T = self.sens[5][4];
+                let c42: T = self.sens[5][5];
+                let c70: T = if k.min(2) == 0 {
                     <T as ::mpc_runtime::Real>::ONE
                 } else {
                     <T as ::mpc_runtime::Real>::ZERO
                 };
-                let c71: T = if k.min(2usize) == 1usize {
+                let c71: T = if k.min(2) == 1 {
                     <T as ::mpc_runtime::Real>::ONE
                 } else {
                     <T as ::mpc_runtime::Real>::ZERO
                 };
-                let c72: T = if k.min(2usize) == 2usize {
+                let c72: T = if k.min(2) == 2 {
                     <T as ::mpc_runtime::Real>::ONE
                 } else {
                     <T as ::mpc_runtime::Real>::ZERO
                 };
-                let c74: T = self.jac[k][0usize];
-                let c76: T = self.jac[k][1usize];
-                let c77: T = self.jac[k][2usize];
-                let c78: T = self.jac[k][3usize];
-                let c79: T = self.jac[k][4usize];
-                let c80: T = self.jac[k][5usize];
-                let c81: T = self.jac[k][6usize];
-                let c82: T = self.jac[k][7usize];
-                let c83: T = self.jac[k][8usize];
-                let c84: T = self.jac[k][9usize];
-                let c85: T = self.jac[k][10usize];
-                let c86: T = self.jac[k][11usize];
-                let c89: T = self.jac[k][12usize];
-                let c90: T = self.jac[k][13usize];
-                let c91: T = self.jac[k][14usize];
-                let c92: T = self.jac[k][15usize];
-                let c95: T = self.obs[k][0usize];
-                let c96: T = self.obs[k][1usize];
-                let c97: T = self.obs[k][2usize];
-                let c101: T = reference.track[k][0usize];
-                let c102: T = reference.track[k][1usize];
-                let c103: T = reference.track[k][2usize];
-                let c107: T = c19 * c74;
-                let c108: T = c7 + c107;
-                let c109: T = c25 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                let c110: T = c108 + c109;
-                let c111: T = c37 * c76;
-                let c112: T = c110 + c111;
-                let c113: T = c70 * c83;
-                let c114: T = c112 + c113;
-                let c115: T = c20 * c74;
-                let c116: T = c8 + c115;
-                let c117: T = c26 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                let c118: T = c116 + c117;
-                let c119: T = c38 * c76;
-                let c120: T = c118 + c119;
-                let c121: T = c70 * c84;
-                let c122: T = c120 + c121;
-                let c123: T = c21 * c74;
-                let c124: T = c9 + c123;
-                let c125: T = c27 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                let c126: T = c124 + c125;
-                let c127: T = c39 * c76;
-                let c128: T = c126 + c127;
-                let c129: T = c71 * c83;
-                let c130: T = c128 + c129;
-                let c131: T = c22 * c74;
-                let c132: T = c10 + c131;
-                let c133: T = c28 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                let c134: T = c132 + c133;
-                let c135: T = c40 * c76;
-                let c136: T = c134 + c135;
-                let c137: T = c71 * c84;
-                let c138: T = c136 + c137;
-                let c139: T = c23 * c74;
-                let c140: T = c11 + c139;
-                let c141: T = c29 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                let c142: T = c140 + c141;
-                let c143: T = c41 * c76;
-                let c144: T = c142 + c143;
-                let c145: T = c72 * c83;
-                let c146: T = c144 + c145;
-                let c147: T = c24 * c74;
-                let c148: T = c12 + c147;
-                let c149: T = c30 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                let c150: T = c148 + c149;
-                let c151: T = c42 * c76;
-                let c152: T = c150 + c151;
-                let c153: T = c72 * c84;
-                let c154: T = c152 + c153;
-                let c155: T = c19 * c77;
-                let c156: T = c13 + c155;
-                let c157: T = c31 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                let c158: T = c156 + c157;
-                let c159: T = c37 * c78;
-                let c160: T = c158 + c159;
-                let c161: T = c70 * c85;
-                let c162: T = c160 + c161;
-                let c163: T = c20 * c77;
-                let c164: T = c14 + c163;
-                let c165: T = c32 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                let c166: T = c164 + c165;
-                let c167: T = c38 * c78;
-                let c168: T = c166 + c167;
-                let c169: T = c70 * c86;
-                let c170: T = c168 + c169;
-                let c171: T = c21 * c77;
-                let c172: T = c15 + c171;
-                let c173: T = c33 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                let c174: T = c172 + c173;
-                let c175: T = c39 * c78;
-                let c176: T = c174 + c175;
-                let c177: T = c71 * c85;
-                let c178: T = c176 + c177;
-                let c179: T = c22 * c77;
-                let c180: T = c16 + c179;
-                let c181: T = c34 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                let c182: T = c180 + c181;
-                let c183: T = c40 * c78;
-                let c184: T = c182 + c183;
-                let c185: T = c71 * c86;
-                let c186: T = c184 + c185;
-                let c187: T = c23 * c77;
-                let c188: T = c17 + c187;
-                let c189: T = c35 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                let c190: T = c188 + c189;
-                let c191: T = c41 * c78;
-                let c192: T = c190 + c191;
-                let c193: T = c72 * c85;
-                let c194: T = c192 + c193;
-                let c195: T = c24 * c77;
-                let c196: T = c18 + c195;
-                let c197: T = c36 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                let c198: T = c196 + c197;
-                let c199: T = c42 * c78;
-                let c200: T = c198 + c199;
-                let c201: T = c72 * c86;
-                let c202: T = c200 + c201;
-                let c203: T = c37 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                let c204: T = c19 + c203;
-                let c205: T = c70 * <T as ::mpc_runtime::Scalar>::constant(0.046875);
-                let c206: T = c204 + c205;
-                let c207: T = c38 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                let c208: T = c20 + c207;
-                let c209: T = c70 * <T as ::mpc_runtime::Scalar>::constant(-0.046875);
-                let c210: T = c208 + c209;
-                let c211: T = c39 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                let c212: T = c21 + c211;
-                let c213: T = c71 * <T as ::mpc_runtime::Scalar>::constant(0.046875);
-                let c214: T = c212 + c213;
-                let c215: T = c40 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                let c216: T = c22 + c215;
-                let c217: T = c71 * <T as ::mpc_runtime::Scalar>::constant(-0.046875);
-                let c218: T = c216 + c217;
-                let c219: T = c41 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                let c220: T = c23 + c219;
-                let c221: T = c72 * <T as ::mpc_runtime::Scalar>::constant(0.046875);
-                let c222: T = c220 + c221;
-                let c223: T = c42 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                let c224: T = c24 + c223;
-                let c225: T = c72 * <T as ::mpc_runtime::Scalar>::constant(-0.046875);
-                let c226: T = c224 + c225;
-                let c227: T = c19 * c79;
-                let c228: T = c25 + c227;
-                let c229: T = c37 * c80;
-                let c230: T = c228 + c229;
-                let c231: T = c70 * c89;
-                let c232: T = c230 + c231;
-                let c233: T = c20 * c79;
-                let c234: T = c26 + c233;
-                let c235: T = c38 * c80;
-                let c236: T = c234 + c235;
-                let c237: T = c70 * c90;
-                let c238: T = c236 + c237;
-                let c239: T = c21 * c79;
-                let c240: T = c27 + c239;
-                let c241: T = c39 * c80;
-                let c242: T = c240 + c241;
-                let c243: T = c71 * c89;
-                let c244: T = c242 + c243;
-                let c245: T = c22 * c79;
-                let c246: T = c28 + c245;
-                let c247: T = c40 * c80;
-                let c248: T = c246 + c247;
-                let c249: T = c71 * c90;
-                let c250: T = c248 + c249;
-                let c251: T = c23 * c79;
-                let c252: T = c29 + c251;
-                let c253: T = c41 * c80;
-                let c254: T = c252 + c253;
-                let c255: T = c72 * c89;
-                let c256: T = c254 + c255;
-                let c257: T = c24 * c79;
-                let c258: T = c30 + c257;
-                let c259: T = c42 * c80;
-                let c260: T = c258 + c259;
-                let c261: T = c72 * c90;
-                let c262: T = c260 + c261;
-                let c263: T = c19 * c81;
-                let c264: T = c31 + c263;
-                let c265: T = c37 * c82;
-                let c266: T = c264 + c265;
-                let c267: T = c70 * c91;
-                let c268: T = c266 + c267;
-                let c269: T = c20 * c81;
-                let c270: T = c32 + c269;
-                let c271: T = c38 * c82;
-                let c272: T = c270 + c271;
-                let c273: T = c70 * c92;
-                let c274: T = c272 + c273;
-                let c275: T = c21 * c81;
-                let c276: T = c33 + c275;
-                let c277: T = c39 * c82;
-                let c278: T = c276 + c277;
-                let c279: T = c71 * c91;
-                let c280: T = c278 + c279;
-                let c281: T = c22 * c81;
-                let c282: T = c34 + c281;
-                let c283: T = c40 * c82;
-                let c284: T = c282 + c283;
-                let c285: T = c71 * c92;
-                let c286: T = c284 + c285;
-                let c287: T = c23 * c81;
-                let c288: T = c35 + c287;
-                let c289: T = c41 * c82;
-                let c290: T = c288 + c289;
-                let c291: T = c72 * c91;
-                let c292: T = c290 + c291;
-                let c293: T = c24 * c81;
-                let c294: T = c36 + c293;
-                let c295: T = c42 * c82;
-                let c296: T = c294 + c295;
-                let c297: T = c72 * c92;
-                let c298: T = c296 + c297;
-                let c299: T = c70 * <T as ::mpc_runtime::Scalar>::constant(1.875);
-                let c300: T = c37 + c299;
-                let c301: T = c70 * <T as ::mpc_runtime::Scalar>::constant(-1.875);
-                let c302: T = c38 + c301;
-                let c303: T = c71 * <T as ::mpc_runtime::Scalar>::constant(1.875);
-                let c304: T = c39 + c303;
-                let c305: T = c71 * <T as ::mpc_runtime::Scalar>::constant(-1.875);
-                let c306: T = c40 + c305;
-                let c307: T = c72 * <T as ::mpc_runtime::Scalar>::constant(1.875);
-                let c308: T = c41 + c307;
-                let c309: T = c72 * <T as ::mpc_runtime::Scalar>::constant(-1.875);
-                let c310: T = c42 + c309;
-                let c335: T = c0 * c206;
-                let c336: T = c97 - c335;
-                let c337: T = c1 * c210;
-                let c338: T = c336 - c337;
-                let c339: T = c2 * c214;
-                let c340: T = c338 - c339;
-                let c341: T = c3 * c218;
-                let c342: T = c340 - c341;
-                let c343: T = c4 * c222;
-                let c344: T = c342 - c343;
-                let c345: T = c5 * c226;
-                let c346: T = c344 - c345;
-                let c383: T = c95 - c101;
-                let c385: T = c114 * <T as ::mpc_runtime::Scalar>::constant(40.0);
-                let c386: T = c383 * c385;
-                let c387: T = c64 + c386;
-                let c388: T = c114 * c385;
-                let c389: T = c43 + c388;
-                let c390: T = c122 * <T as ::mpc_runtime::Scalar>::constant(40.0);
-                let c391: T = c383 * c390;
-                let c392: T = c65 + c391;
-                let c393: T = c114 * c390;
-                let c394: T = c44 + c393;
-                let c395: T = c122 * c390;
-                let c396: T = c45 + c395;
-                let c397: T = c130 * <T as ::mpc_runtime::Scalar>::constant(40.0);
-                let c398: T = c383 * c397;
-                let c399: T = c66 + c398;
-                let c400: T = c114 * c397;
-                let c401: T = c46 + c400;
-                let c402: T = c122 * c397;
-                let c403: T = c47 + c402;
-                let c404: T = c130 * c397;
-                let c405: T = c48 + c404;
-                let c406: T = c138 * <T as ::mpc_runtime::Scalar>::constant(40.0);
-                let c407: T = c383 * c406;
-                let c408: T = c67 + c407;
-                let c409: T = c114 * c406;
-                let c410: T = c49 + c409;
-                let c411: T = c122 * c406;
-                let c412: T = c50 + c411;
-                let c413: T = c130 * c406;
-                let c414: T = c51 + c413;
-                let c415: T = c138 * c406;
-                let c416: T = c52 + c415;
-                let c417: T = c146 * <T as ::mpc_runtime::Scalar>::constant(40.0);
-                let c418: T = c383 * c417;
-                let c419: T = c68 + c418;
-                let c420: T = c114 * c417;
-                let c421: T = c53 + c420;
-                let c422: T = c122 * c417;
-                let c423: T = c54 + c422;
-                let c424: T = c130 * c417;
-                let c425: T = c55 + c424;
-                let c426: T = c138 * c417;
-                let c427: T = c56 + c426;
-                let c428: T = c146 * c417;
-                let c429: T = c57 + c428;
-                let c430: T = c154 * <T as ::mpc_runtime::Scalar>::constant(40.0);
-                let c431: T = c383 * c430;
-                let c432: T = c69 + c431;
-                let c433: T = c114 * c430;
-                let c434: T = c58 + c433;
-                let c435: T = c122 * c430;
-                let c436: T = c59 + c435;
-                let c437: T = c130 * c430;
-                let c438: T = c60 + c437;
-                let c439: T = c138 * c430;
-                let c440: T = c61 + c439;
-                let c441: T = c146 * c430;
-                let c442: T = c62 + c441;
-                let c443: T = c154 * c430;
-                let c444: T = c63 + c443;
-                let c445: T = c96 - c102;
-                let c446: T = c162 * <T as ::mpc_runtime::Scalar>::constant(40.0);
-                let c447: T = c445 * c446;
-                let c448: T = c387 + c447;
-                let c449: T = c162 * c446;
-                let c450: T = c389 + c449;
-                let c451: T = c170 * <T as ::mpc_runtime::Scalar>::constant(40.0);
-                let c452: T = c445 * c451;
-                let c453: T = c392 + c452;
-                let c454: T = c162 * c451;
-                let c455: T = c394 + c454;
-                let c456: T = c170 * c451;
-                let c457: T = c396 + c456;
-                let c458: T = c178 * <T as ::mpc_runtime::Scalar>::constant(40.0);
-                let c459: T = c445 * c458;
-                let c460: T = c399 + c459;
-                let c461: T = c162 * c458;
-                let c462: T = c401 + c461;
-                let c463: T = c170 * c458;
-                let c464: T = c403 + c463;
-                let c465: T = c178 * c458;
-                let c466: T = c405 + c465;
-                let c467: T = c186 * <T as ::mpc_runtime::Scalar>::constant(40.0);
-                let c468: T = c445 * c467;
-                let c469: T = c408 + c468;
-                let c470: T = c162 * c467;
-                let c471: T = c410 + c470;
-                let c472: T = c170 * c467;
-                let c473: T = c412 + c472;
-                let c474: T = c178 * c467;
-                let c475: T = c414 + c474;
-                let c476: T = c186 * c467;
-                let c477: T = c416 + c476;
-                let c478: T = c194 * <T as ::mpc_runtime::Scalar>::constant(40.0);
-                let c479: T = c445 * c478;
-                let c480: T = c419 + c479;
-                let c481: T = c162 * c478;
-                let c482: T = c421 + c481;
-                let c483: T = c170 * c478;
-                let c484: T = c423 + c483;
-                let c485: T = c178 * c478;
-                let c486: T = c425 + c485;
-                let c487: T = c186 * c478;
-                let c488: T = c427 + c487;
-                let c489: T = c194 * c478;
-                let c490: T = c429 + c489;
-                let c491: T = c202 * <T as ::mpc_runtime::Scalar>::constant(40.0);
-                let c492: T = c445 * c491;
-                let c493: T = c432 + c492;
-                let c494: T = c162 * c491;
-                let c495: T = c434 + c494;
-                let c496: T = c170 * c491;
-                let c497: T = c436 + c496;
-                let c498: T = c178 * c491;
-                let c499: T = c438 + c498;
-                let c500: T = c186 * c491;
-                let c501: T = c440 + c500;
-                let c502: T = c194 * c491;
-                let c503: T = c442 + c502;
-                let c504: T = c202 * c491;
-                let c505: T = c444 + c504;
-                let c506: T = c97 - c103;
-                let c508: T = c206 * <T as ::mpc_runtime::Scalar>::constant(2.0);
-                let c509: T = c506 * c508;
-                let c510: T = c448 + c509;
-                let c511: T = c206 * c508;
-                let c512: T = c450 + c511;
-                let c513: T = c210 * <T as ::mpc_runtime::Scalar>::constant(2.0);
-                let c514: T = c506 * c513;
-                let c515: T = c453 + c514;
-                let c516: T = c206 * c513;
-                let c517: T = c455 + c516;
-                let c518: T = c210 * c513;
-                let c519: T = c457 + c518;
-                let c520: T = c214 * <T as ::mpc_runtime::Scalar>::constant(2.0);
-                let c521: T = c506 * c520;
-                let c522: T = c460 + c521;
-                let c523: T = c206 * c520;
-                let c524: T = c462 + c523;
-                let c525: T = c210 * c520;
-                let c526: T = c464 + c525;
-                let c527: T = c214 * c520;
-                let c528: T = c466 + c527;
-                let c529: T = c218 * <T as ::mpc_runtime::Scalar>::constant(2.0);
-                let c530: T = c506 * c529;
-                let c531: T = c469 + c530;
-                let c532: T = c206 * c529;
-                let c533: T = c471 + c532;
-                let c534: T = c210 * c529;
-                let c535: T = c473 + c534;
-                let c536: T = c214 * c529;
-                let c537: T = c475 + c536;
-                let c538: T = c218 * c529;
-                let c539: T = c477 + c538;
-                let c540: T = c222 * <T as ::mpc_runtime::Scalar>::constant(2.0);
-                let c541: T = c506 * c540;
-                let c542: T = c480 + c541;
-                let c543: T = c206 * c540;
-                let c544: T = c482 + c543;
-                let c545: T = c210 * c540;
-                let c546: T = c484 + c545;
-                let c547: T = c214 * c540;
-                let c548: T = c486 + c547;
-                let c549: T = c218 * c540;
-                let c550: T = c488 + c549;
-                let c551: T = c222 * c540;
-                let c552: T = c490 + c551;
-                let c553: T = c226 * <T as ::mpc_runtime::Scalar>::constant(2.0);
-                let c554: T = c506 * c553;
-                let c555: T = c493 + c554;
-                let c556: T = c206 * c553;
-                let c557: T = c495 + c556;
-                let c558: T = c210 * c553;
-                let c559: T = c497 + c558;
-                let c560: T = c214 * c553;
-                let c561: T = c499 + c560;
-                let c562: T = c218 * c553;
-                let c563: T = c501 + c562;
-                let c564: T = c222 * c553;
-                let c565: T = c503 + c564;
-                let c566: T = c226 * c553;
-                let c567: T = c505 + c566;
+                let c74: T = self.jac[k][0];
+                let c76: T = self.jac[k][1];
+                let c77: T = self.jac[k][2];
+                let c78: T = self.jac[k][3];
+                let c79: T = self.jac[k][4];
+                let c80: T = self.jac[k][5];
+                let c81: T = self.jac[k][6];
+                let c82: T = self.jac[k][7];
+                let c83: T = self.jac[k][8];
+                let c84: T = self.jac[k][9];
+                let c85: T = self.jac[k][10];
+                let c86: T = self.jac[k][11];
+                let c89: T = self.jac[k][12];
+                let c90: T = self.jac[k][13];
+                let c91: T = self.jac[k][14];
+                let c92: T = self.jac[k][15];
+                let c97: T = self.obs[k][2];
+                let c114: T = self.sens[0][0] + c19 * c74 + c25 * T::constant(0.05)
+                    + c37 * c76 + c70 * c83;
+                let c122: T = self.sens[0][1] + c20 * c74 + c26 * T::constant(0.05)
+                    + c38 * c76 + c70 * c84;
+                let c130: T = self.sens[0][2] + c21 * c74 + c27 * T::constant(0.05)
+                    + c39 * c76 + c71 * c83;
+                let c138: T = self.sens[0][3] + c22 * c74 + c28 * T::constant(0.05)
+                    + c40 * c76 + c71 * c84;
+                let c146: T = self.sens[0][4] + c23 * c74 + c29 * T::constant(0.05)
+                    + c41 * c76 + c72 * c83;
+                let c154: T = self.sens[0][5] + c24 * c74 + c30 * T::constant(0.05)
+                    + c42 * c76 + c72 * c84;
+                let c162: T = self.sens[1][0] + c19 * c77 + c31 * T::constant(0.05)
+                    + c37 * c78 + c70 * c85;
+                let c170: T = self.sens[1][1] + c20 * c77 + c32 * T::constant(0.05)
+                    + c38 * c78 + c70 * c86;
+                let c178: T = self.sens[1][2] + c21 * c77 + c33 * T::constant(0.05)
+                    + c39 * c78 + c71 * c85;
+                let c186: T = self.sens[1][3] + c22 * c77 + c34 * T::constant(0.05)
+                    + c40 * c78 + c71 * c86;
+                let c194: T = self.sens[1][4] + c23 * c77 + c35 * T::constant(0.05)
+                    + c41 * c78 + c72 * c85;
+                let c202: T = self.sens[1][5] + c24 * c77 + c36 * T::constant(0.05)
+                    + c42 * c78 + c72 * c86;
+                let c206: T = c19 + c37 * T::constant(0.05)
+                    + c70 * T::constant(0.046875);
+                let c210: T = c20 + c38 * T::constant(0.05)
+                    + c70 * T::constant(-0.046875);
+                let c214: T = c21 + c39 * T::constant(0.05)
+                    + c71 * T::constant(0.046875);
+                let c218: T = c22 + c40 * T::constant(0.05)
+                    + c71 * T::constant(-0.046875);
+                let c222: T = c23 + c41 * T::constant(0.05)
+                    + c72 * T::constant(0.046875);
+                let c226: T = c24 + c42 * T::constant(0.05)
+                    + c72 * T::constant(-0.046875);
+                let c232: T = c25 + c19 * c79 + c37 * c80 + c70 * c89;
+                let c238: T = c26 + c20 * c79 + c38 * c80 + c70 * c90;
+                let c244: T = c27 + c21 * c79 + c39 * c80 + c71 * c89;
+                let c250: T = c28 + c22 * c79 + c40 * c80 + c71 * c90;
+                let c256: T = c29 + c23 * c79 + c41 * c80 + c72 * c89;
+                let c262: T = c30 + c24 * c79 + c42 * c80 + c72 * c90;
+                let c268: T = c31 + c19 * c81 + c37 * c82 + c70 * c91;
+                let c274: T = c32 + c20 * c81 + c38 * c82 + c70 * c92;
+                let c280: T = c33 + c21 * c81 + c39 * c82 + c71 * c91;
+                let c286: T = c34 + c22 * c81 + c40 * c82 + c71 * c92;
+                let c292: T = c35 + c23 * c81 + c41 * c82 + c72 * c91;
+                let c298: T = c36 + c24 * c81 + c42 * c82 + c72 * c92;
+                let c300: T = c37 + c70 * T::constant(1.875);
+                let c302: T = c38 + c70 * T::constant(-1.875);
+                let c304: T = c39 + c71 * T::constant(1.875);
+                let c306: T = c40 + c71 * T::constant(-1.875);
+                let c308: T = c41 + c72 * T::constant(1.875);
+                let c310: T = c42 + c72 * T::constant(-1.875);
+                let c346: T = c97 - moves[0][0] * c206 - moves[0][1] * c210
+                    - moves[1][0] * c214 - moves[1][1] * c218 - moves[2][0] * c222
+                    - moves[2][1] * c226;
+                let c383: T = self.obs[k][0] - reference.track[k][0];
+                let c385: T = c114 * T::constant(40.0);
+                let c390: T = c122 * T::constant(40.0);
+                let c397: T = c130 * T::constant(40.0);
+                let c406: T = c138 * T::constant(40.0);
+                let c417: T = c146 * T::constant(40.0);
+                let c430: T = c154 * T::constant(40.0);
+                let c445: T = self.obs[k][1] - reference.track[k][1];
+                let c446: T = c162 * T::constant(40.0);
+                let c451: T = c170 * T::constant(40.0);
+                let c458: T = c178 * T::constant(40.0);
+                let c467: T = c186 * T::constant(40.0);
+                let c478: T = c194 * T::constant(40.0);
+                let c491: T = c202 * T::constant(40.0);
+                let c506: T = c97 - reference.track[k][2];
+                let c508: T = c206 * T::constant(2.0);
+                let c510: T = self.gsum[0] + c383 * c385 + c445 * c446 + c506 * c508;
+                let c512: T = self.hsum[0][0] + c114 * c385 + c162 * c446 + c206 * c508;
+                let c513: T = c210 * T::constant(2.0);
+                let c515: T = self.gsum[1] + c383 * c390 + c445 * c451 + c506 * c513;
+                let c517: T = self.hsum[1][0] + c114 * c390 + c162 * c451 + c206 * c513;
+                let c519: T = self.hsum[1][1] + c122 * c390 + c170 * c451 + c210 * c513;
+                let c520: T = c214 * T::constant(2.0);
+                let c522: T = self.gsum[2] + c383 * c397 + c445 * c458 + c506 * c520;
+                let c524: T = self.hsum[2][0] + c114 * c397 + c162 * c458 + c206 * c520;
+                let c526: T = self.hsum[2][1] + c122 * c397 + c170 * c458 + c210 * c520;
+                let c528: T = self.hsum[2][2] + c130 * c397 + c178 * c458 + c214 * c520;
+                let c529: T = c218 * T::constant(2.0);
+                let c531: T = self.gsum[3] + c383 * c406 + c445 * c467 + c506 * c529;
+                let c533: T = self.hsum[3][0] + c114 * c406 + c162 * c467 + c206 * c529;
+                let c535: T = self.hsum[3][1] + c122 * c406 + c170 * c467 + c210 * c529;
+                let c537: T = self.hsum[3][2] + c130 * c406 + c178 * c467 + c214 * c529;
+                let c539: T = self.hsum[3][3] + c138 * c406 + c186 * c467 + c218 * c529;
+                let c540: T = c222 * T::constant(2.0);
+                let c542: T = self.gsum[4] + c383 * c417 + c445 * c478 + c506 * c540;
+                let c544: T = self.hsum[4][0] + c114 * c417 + c162 * c478 + c206 * c540;
+                let c546: T = self.hsum[4][1] + c122 * c417 + c170 * c478 + c210 * c540;
+                let c548: T = self.hsum[4][2] + c130 * c417 + c178 * c478 + c214 * c540;
+                let c550: T = self.hsum[4][3] + c138 * c417 + c186 * c478 + c218 * c540;
+                let c552: T = self.hsum[4][4] + c146 * c417 + c194 * c478 + c222 * c540;
+                let c553: T = c226 * T::constant(2.0);
+                let c555: T = self.gsum[5] + c383 * c430 + c445 * c491 + c506 * c553;
+                let c557: T = self.hsum[5][0] + c114 * c430 + c162 * c491 + c206 * c553;
+                let c559: T = self.hsum[5][1] + c122 * c430 + c170 * c491 + c210 * c553;
+                let c561: T = self.hsum[5][2] + c130 * c430 + c178 * c491 + c214 * c553;
+                let c563: T = self.hsum[5][3] + c138 * c430 + c186 * c491 + c218 * c553;
+                let c565: T = self.hsum[5][4] + c146 * c430 + c194 * c491 + c222 * c553;
+                let c567: T = self.hsum[5][5] + c154 * c430 + c202 * c491 + c226 * c553;
                 self.sens[0usize][0usize] = c114;
                 self.sens[0usize][1usize] = c122;
                 self.sens[0usize][2usize] = c130;
@@ -1956,723 +1165,235 @@ for QuadrotorKernels<T> {
                 self.gsum[3usize] = c531;
                 self.gsum[4usize] = c542;
                 self.gsum[5usize] = c555;
-                qp.a[0usize + k][0usize] = c206;
-                qp.a[0usize + k][1usize] = c210;
-                qp.a[0usize + k][2usize] = c214;
-                qp.a[0usize + k][3usize] = c218;
-                qp.a[0usize + k][4usize] = c222;
-                qp.a[0usize + k][5usize] = c226;
-                self.offset[0usize + k] = c346;
-                qp.a[20usize + k][0usize] = c206;
-                qp.a[20usize + k][1usize] = c210;
-                qp.a[20usize + k][2usize] = c214;
-                qp.a[20usize + k][3usize] = c218;
-                qp.a[20usize + k][4usize] = c222;
-                qp.a[20usize + k][5usize] = c226;
-                self.offset[20usize + k] = c346;
+                qp.a[0 + k][0] = c206;
+                qp.a[0 + k][1] = c210;
+                qp.a[0 + k][2] = c214;
+                qp.a[0 + k][3] = c218;
+                qp.a[0 + k][4] = c222;
+                qp.a[0 + k][5] = c226;
+                self.offset[0 + k] = c346;
+                qp.a[20 + k][0] = c206;
+                qp.a[20 + k][1] = c210;
+                qp.a[20 + k][2] = c214;
+                qp.a[20 + k][3] = c218;
+                qp.a[20 + k][4] = c222;
+                qp.a[20 + k][5] = c226;
+                self.offset[20 + k] = c346;
             }
         }
         {
             let k: usize = 19usize;
             {
                 {
-                    let c0: T = moves[0usize][0usize];
-                    let c1: T = moves[0usize][1usize];
-                    let c2: T = moves[1usize][0usize];
-                    let c3: T = moves[1usize][1usize];
-                    let c4: T = moves[2usize][0usize];
-                    let c5: T = moves[2usize][1usize];
-                    let c7: T = self.sens[0usize][0usize];
-                    let c8: T = self.sens[0usize][1usize];
-                    let c9: T = self.sens[0usize][2usize];
-                    let c10: T = self.sens[0usize][3usize];
-                    let c11: T = self.sens[0usize][4usize];
-                    let c12: T = self.sens[0usize][5usize];
-                    let c13: T = self.sens[1usize][0usize];
-                    let c14: T = self.sens[1usize][1usize];
-                    let c15: T = self.sens[1usize][2usize];
-                    let c16: T = self.sens[1usize][3usize];
-                    let c17: T = self.sens[1usize][4usize];
-                    let c18: T = self.sens[1usize][5usize];
-                    let c19: T = self.sens[2usize][0usize];
-                    let c20: T = self.sens[2usize][1usize];
-                    let c21: T = self.sens[2usize][2usize];
-                    let c22: T = self.sens[2usize][3usize];
-                    let c23: T = self.sens[2usize][4usize];
-                    let c24: T = self.sens[2usize][5usize];
-                    let c25: T = self.sens[3usize][0usize];
-                    let c26: T = self.sens[3usize][1usize];
-                    let c27: T = self.sens[3usize][2usize];
-                    let c28: T = self.sens[3usize][3usize];
-                    let c29: T = self.sens[3usize][4usize];
-                    let c30: T = self.sens[3usize][5usize];
-                    let c31: T = self.sens[4usize][0usize];
-                    let c32: T = self.sens[4usize][1usize];
-                    let c33: T = self.sens[4usize][2usize];
-                    let c34: T = self.sens[4usize][3usize];
-                    let c35: T = self.sens[4usize][4usize];
-                    let c36: T = self.sens[4usize][5usize];
-                    let c37: T = self.sens[5usize][0usize];
-                    let c38: T = self.sens[5usize][1usize];
-                    let c39: T = self.sens[5usize][2usize];
-                    let c40: T = self.sens[5usize][3usize];
-                    let c41: T = self.sens[5usize][4usize];
-                    let c42: T = self.sens[5usize][5usize];
-                    let c43: T = self.hsum[0usize][0usize];
-                    let c44: T = self.hsum[1usize][0usize];
-                    let c45: T = self.hsum[1usize][1usize];
-                    let c46: T = self.hsum[2usize][0usize];
-                    let c47: T = self.hsum[2usize][1usize];
-                    let c48: T = self.hsum[2usize][2usize];
-                    let c49: T = self.hsum[3usize][0usize];
-                    let c50: T = self.hsum[3usize][1usize];
-                    let c51: T = self.hsum[3usize][2usize];
-                    let c52: T = self.hsum[3usize][3usize];
-                    let c53: T = self.hsum[4usize][0usize];
-                    let c54: T = self.hsum[4usize][1usize];
-                    let c55: T = self.hsum[4usize][2usize];
-                    let c56: T = self.hsum[4usize][3usize];
-                    let c57: T = self.hsum[4usize][4usize];
-                    let c58: T = self.hsum[5usize][0usize];
-                    let c59: T = self.hsum[5usize][1usize];
-                    let c60: T = self.hsum[5usize][2usize];
-                    let c61: T = self.hsum[5usize][3usize];
-                    let c62: T = self.hsum[5usize][4usize];
-                    let c63: T = self.hsum[5usize][5usize];
-                    let c64: T = self.gsum[0usize];
-                    let c65: T = self.gsum[1usize];
-                    let c66: T = self.gsum[2usize];
-                    let c67: T = self.gsum[3usize];
-                    let c68: T = self.gsum[4usize];
-                    let c69: T = self.gsum[5usize];
-                    let c70: T = if k.min(2usize) == 0usize {
+                    let c19: T = self.sens[2][0];
+                    let c20: T = self.sens[2][1];
+                    let c21: T = self.sens[2][2];
+                    let c22: T = self.sens[2][3];
+                    let c23: T = self.sens[2][4];
+                    let c24: T = self.sens[2][5];
+                    let c25: T = self.sens[3][0];
+                    let c26: T = self.sens[3][1];
+                    let c27: T = self.sens[3][2];
+                    let c28: T = self.sens[3][3];
+                    let c29: T = self.sens[3][4];
+                    let c30: T = self.sens[3][5];
+                    let c31: T = self.sens[4][0];
+                    let c32: T = self.sens[4][1];
+                    let c33: T = self.sens[4][2];
+                    let c34: T = self.sens[4][3];
+                    let c35: T = self.sens[4][4];
+                    let c36: T = self.sens[4][5];
+                    let c37: T = self.sens[5][0];
+                    let c38: T = self.sens[5][1];
+                    let c39: T = self.sens[5][2];
+                    let c40: T = self.sens[5][3];
+                    let c41: T = self.sens[5][4];
+                    let c42: T = self.sens[5][5];
+                    let c70: T = if k.min(2) == 0 {
                         <T as ::mpc_runtime::Real>::ONE
                     } else {
                         <T as ::mpc_runtime::Real>::ZERO
                     };
-                    let c71: T = if k.min(2usize) == 1usize {
+                    let c71: T = if k.min(2) == 1 {
                         <T as ::mpc_runtime::Real>::ONE
                     } else {
                         <T as ::mpc_runtime::Real>::ZERO
                     };
-                    let c72: T = if k.min(2usize) == 2usize {
+                    let c72: T = if k.min(2) == 2 {
                         <T as ::mpc_runtime::Real>::ONE
                     } else {
                         <T as ::mpc_runtime::Real>::ZERO
                     };
-                    let c74: T = self.jac[k][0usize];
-                    let c76: T = self.jac[k][1usize];
-                    let c77: T = self.jac[k][2usize];
-                    let c78: T = self.jac[k][3usize];
-                    let c79: T = self.jac[k][4usize];
-                    let c80: T = self.jac[k][5usize];
-                    let c81: T = self.jac[k][6usize];
-                    let c82: T = self.jac[k][7usize];
-                    let c83: T = self.jac[k][8usize];
-                    let c84: T = self.jac[k][9usize];
-                    let c85: T = self.jac[k][10usize];
-                    let c86: T = self.jac[k][11usize];
-                    let c89: T = self.jac[k][12usize];
-                    let c90: T = self.jac[k][13usize];
-                    let c91: T = self.jac[k][14usize];
-                    let c92: T = self.jac[k][15usize];
-                    let c95: T = self.obs[k][0usize];
-                    let c96: T = self.obs[k][1usize];
-                    let c97: T = self.obs[k][2usize];
-                    let c98: T = self.obs[k][3usize];
-                    let c99: T = self.obs[k][4usize];
-                    let c100: T = self.obs[k][5usize];
-                    let c101: T = reference.track[k][0usize];
-                    let c102: T = reference.track[k][1usize];
-                    let c103: T = reference.track[k][2usize];
-                    let c104: T = reference.track[k][3usize];
-                    let c105: T = reference.track[k][4usize];
-                    let c106: T = reference.track[k][5usize];
-                    let c107: T = c19 * c74;
-                    let c108: T = c7 + c107;
-                    let c109: T = c25 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                    let c110: T = c108 + c109;
-                    let c111: T = c37 * c76;
-                    let c112: T = c110 + c111;
-                    let c113: T = c70 * c83;
-                    let c114: T = c112 + c113;
-                    let c115: T = c20 * c74;
-                    let c116: T = c8 + c115;
-                    let c117: T = c26 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                    let c118: T = c116 + c117;
-                    let c119: T = c38 * c76;
-                    let c120: T = c118 + c119;
-                    let c121: T = c70 * c84;
-                    let c122: T = c120 + c121;
-                    let c123: T = c21 * c74;
-                    let c124: T = c9 + c123;
-                    let c125: T = c27 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                    let c126: T = c124 + c125;
-                    let c127: T = c39 * c76;
-                    let c128: T = c126 + c127;
-                    let c129: T = c71 * c83;
-                    let c130: T = c128 + c129;
-                    let c131: T = c22 * c74;
-                    let c132: T = c10 + c131;
-                    let c133: T = c28 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                    let c134: T = c132 + c133;
-                    let c135: T = c40 * c76;
-                    let c136: T = c134 + c135;
-                    let c137: T = c71 * c84;
-                    let c138: T = c136 + c137;
-                    let c139: T = c23 * c74;
-                    let c140: T = c11 + c139;
-                    let c141: T = c29 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                    let c142: T = c140 + c141;
-                    let c143: T = c41 * c76;
-                    let c144: T = c142 + c143;
-                    let c145: T = c72 * c83;
-                    let c146: T = c144 + c145;
-                    let c147: T = c24 * c74;
-                    let c148: T = c12 + c147;
-                    let c149: T = c30 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                    let c150: T = c148 + c149;
-                    let c151: T = c42 * c76;
-                    let c152: T = c150 + c151;
-                    let c153: T = c72 * c84;
-                    let c154: T = c152 + c153;
-                    let c155: T = c19 * c77;
-                    let c156: T = c13 + c155;
-                    let c157: T = c31 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                    let c158: T = c156 + c157;
-                    let c159: T = c37 * c78;
-                    let c160: T = c158 + c159;
-                    let c161: T = c70 * c85;
-                    let c162: T = c160 + c161;
-                    let c163: T = c20 * c77;
-                    let c164: T = c14 + c163;
-                    let c165: T = c32 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                    let c166: T = c164 + c165;
-                    let c167: T = c38 * c78;
-                    let c168: T = c166 + c167;
-                    let c169: T = c70 * c86;
-                    let c170: T = c168 + c169;
-                    let c171: T = c21 * c77;
-                    let c172: T = c15 + c171;
-                    let c173: T = c33 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                    let c174: T = c172 + c173;
-                    let c175: T = c39 * c78;
-                    let c176: T = c174 + c175;
-                    let c177: T = c71 * c85;
-                    let c178: T = c176 + c177;
-                    let c179: T = c22 * c77;
-                    let c180: T = c16 + c179;
-                    let c181: T = c34 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                    let c182: T = c180 + c181;
-                    let c183: T = c40 * c78;
-                    let c184: T = c182 + c183;
-                    let c185: T = c71 * c86;
-                    let c186: T = c184 + c185;
-                    let c187: T = c23 * c77;
-                    let c188: T = c17 + c187;
-                    let c189: T = c35 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                    let c190: T = c188 + c189;
-                    let c191: T = c41 * c78;
-                    let c192: T = c190 + c191;
-                    let c193: T = c72 * c85;
-                    let c194: T = c192 + c193;
-                    let c195: T = c24 * c77;
-                    let c196: T = c18 + c195;
-                    let c197: T = c36 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                    let c198: T = c196 + c197;
-                    let c199: T = c42 * c78;
-                    let c200: T = c198 + c199;
-                    let c201: T = c72 * c86;
-                    let c202: T = c200 + c201;
-                    let c203: T = c37 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                    let c204: T = c19 + c203;
-                    let c205: T = c70 * <T as ::mpc_runtime::Scalar>::constant(0.046875);
-                    let c206: T = c204 + c205;
-                    let c207: T = c38 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                    let c208: T = c20 + c207;
-                    let c209: T = c70
-                        * <T as ::mpc_runtime::Scalar>::constant(-0.046875);
-                    let c210: T = c208 + c209;
-                    let c211: T = c39 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                    let c212: T = c21 + c211;
-                    let c213: T = c71 * <T as ::mpc_runtime::Scalar>::constant(0.046875);
-                    let c214: T = c212 + c213;
-                    let c215: T = c40 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                    let c216: T = c22 + c215;
-                    let c217: T = c71
-                        * <T as ::mpc_runtime::Scalar>::constant(-0.046875);
-                    let c218: T = c216 + c217;
-                    let c219: T = c41 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                    let c220: T = c23 + c219;
-                    let c221: T = c72 * <T as ::mpc_runtime::Scalar>::constant(0.046875);
-                    let c222: T = c220 + c221;
-                    let c223: T = c42 * <T as ::mpc_runtime::Scalar>::constant(0.05);
-                    let c224: T = c24 + c223;
-                    let c225: T = c72
-                        * <T as ::mpc_runtime::Scalar>::constant(-0.046875);
-                    let c226: T = c224 + c225;
-                    let c227: T = c19 * c79;
-                    let c228: T = c25 + c227;
-                    let c229: T = c37 * c80;
-                    let c230: T = c228 + c229;
-                    let c231: T = c70 * c89;
-                    let c232: T = c230 + c231;
-                    let c233: T = c20 * c79;
-                    let c234: T = c26 + c233;
-                    let c235: T = c38 * c80;
-                    let c236: T = c234 + c235;
-                    let c237: T = c70 * c90;
-                    let c238: T = c236 + c237;
-                    let c239: T = c21 * c79;
-                    let c240: T = c27 + c239;
-                    let c241: T = c39 * c80;
-                    let c242: T = c240 + c241;
-                    let c243: T = c71 * c89;
-                    let c244: T = c242 + c243;
-                    let c245: T = c22 * c79;
-                    let c246: T = c28 + c245;
-                    let c247: T = c40 * c80;
-                    let c248: T = c246 + c247;
-                    let c249: T = c71 * c90;
-                    let c250: T = c248 + c249;
-                    let c251: T = c23 * c79;
-                    let c252: T = c29 + c251;
-                    let c253: T = c41 * c80;
-                    let c254: T = c252 + c253;
-                    let c255: T = c72 * c89;
-                    let c256: T = c254 + c255;
-                    let c257: T = c24 * c79;
-                    let c258: T = c30 + c257;
-                    let c259: T = c42 * c80;
-                    let c260: T = c258 + c259;
-                    let c261: T = c72 * c90;
-                    let c262: T = c260 + c261;
-                    let c263: T = c19 * c81;
-                    let c264: T = c31 + c263;
-                    let c265: T = c37 * c82;
-                    let c266: T = c264 + c265;
-                    let c267: T = c70 * c91;
-                    let c268: T = c266 + c267;
-                    let c269: T = c20 * c81;
-                    let c270: T = c32 + c269;
-                    let c271: T = c38 * c82;
-                    let c272: T = c270 + c271;
-                    let c273: T = c70 * c92;
-                    let c274: T = c272 + c273;
-                    let c275: T = c21 * c81;
-                    let c276: T = c33 + c275;
-                    let c277: T = c39 * c82;
-                    let c278: T = c276 + c277;
-                    let c279: T = c71 * c91;
-                    let c280: T = c278 + c279;
-                    let c281: T = c22 * c81;
-                    let c282: T = c34 + c281;
-                    let c283: T = c40 * c82;
-                    let c284: T = c282 + c283;
-                    let c285: T = c71 * c92;
-                    let c286: T = c284 + c285;
-                    let c287: T = c23 * c81;
-                    let c288: T = c35 + c287;
-                    let c289: T = c41 * c82;
-                    let c290: T = c288 + c289;
-                    let c291: T = c72 * c91;
-                    let c292: T = c290 + c291;
-                    let c293: T = c24 * c81;
-                    let c294: T = c36 + c293;
-                    let c295: T = c42 * c82;
-                    let c296: T = c294 + c295;
-                    let c297: T = c72 * c92;
-                    let c298: T = c296 + c297;
-                    let c299: T = c70 * <T as ::mpc_runtime::Scalar>::constant(1.875);
-                    let c300: T = c37 + c299;
-                    let c301: T = c70 * <T as ::mpc_runtime::Scalar>::constant(-1.875);
-                    let c302: T = c38 + c301;
-                    let c303: T = c71 * <T as ::mpc_runtime::Scalar>::constant(1.875);
-                    let c304: T = c39 + c303;
-                    let c305: T = c71 * <T as ::mpc_runtime::Scalar>::constant(-1.875);
-                    let c306: T = c40 + c305;
-                    let c307: T = c72 * <T as ::mpc_runtime::Scalar>::constant(1.875);
-                    let c308: T = c41 + c307;
-                    let c309: T = c72 * <T as ::mpc_runtime::Scalar>::constant(-1.875);
-                    let c310: T = c42 + c309;
-                    let c335: T = c0 * c206;
-                    let c336: T = c97 - c335;
-                    let c337: T = c1 * c210;
-                    let c338: T = c336 - c337;
-                    let c339: T = c2 * c214;
-                    let c340: T = c338 - c339;
-                    let c341: T = c3 * c218;
-                    let c342: T = c340 - c341;
-                    let c343: T = c4 * c222;
-                    let c344: T = c342 - c343;
-                    let c345: T = c5 * c226;
-                    let c346: T = c344 - c345;
-                    let c383: T = c95 - c101;
-                    let c385: T = c114 * <T as ::mpc_runtime::Scalar>::constant(40.0);
-                    let c386: T = c383 * c385;
-                    let c387: T = c64 + c386;
-                    let c388: T = c114 * c385;
-                    let c389: T = c43 + c388;
-                    let c390: T = c122 * <T as ::mpc_runtime::Scalar>::constant(40.0);
-                    let c391: T = c383 * c390;
-                    let c392: T = c65 + c391;
-                    let c393: T = c114 * c390;
-                    let c394: T = c44 + c393;
-                    let c395: T = c122 * c390;
-                    let c396: T = c45 + c395;
-                    let c397: T = c130 * <T as ::mpc_runtime::Scalar>::constant(40.0);
-                    let c398: T = c383 * c397;
-                    let c399: T = c66 + c398;
-                    let c400: T = c114 * c397;
-                    let c401: T = c46 + c400;
-                    let c402: T = c122 * c397;
-                    let c403: T = c47 + c402;
-                    let c404: T = c130 * c397;
-                    let c405: T = c48 + c404;
-                    let c406: T = c138 * <T as ::mpc_runtime::Scalar>::constant(40.0);
-                    let c407: T = c383 * c406;
-                    let c408: T = c67 + c407;
-                    let c409: T = c114 * c406;
-                    let c410: T = c49 + c409;
-                    let c411: T = c122 * c406;
-                    let c412: T = c50 + c411;
-                    let c413: T = c130 * c406;
-                    let c414: T = c51 + c413;
-                    let c415: T = c138 * c406;
-                    let c416: T = c52 + c415;
-                    let c417: T = c146 * <T as ::mpc_runtime::Scalar>::constant(40.0);
-                    let c418: T = c383 * c417;
-                    let c419: T = c68 + c418;
-                    let c420: T = c114 * c417;
-                    let c421: T = c53 + c420;
-                    let c422: T = c122 * c417;
-                    let c423: T = c54 + c422;
-                    let c424: T = c130 * c417;
-                    let c425: T = c55 + c424;
-                    let c426: T = c138 * c417;
-                    let c427: T = c56 + c426;
-                    let c428: T = c146 * c417;
-                    let c429: T = c57 + c428;
-                    let c430: T = c154 * <T as ::mpc_runtime::Scalar>::constant(40.0);
-                    let c431: T = c383 * c430;
-                    let c432: T = c69 + c431;
-                    let c433: T = c114 * c430;
-                    let c434: T = c58 + c433;
-                    let c435: T = c122 * c430;
-                    let c436: T = c59 + c435;
-                    let c437: T = c130 * c430;
-                    let c438: T = c60 + c437;
-                    let c439: T = c138 * c430;
-                    let c440: T = c61 + c439;
-                    let c441: T = c146 * c430;
-                    let c442: T = c62 + c441;
-                    let c443: T = c154 * c430;
-                    let c444: T = c63 + c443;
-                    let c445: T = c96 - c102;
-                    let c446: T = c162 * <T as ::mpc_runtime::Scalar>::constant(40.0);
-                    let c447: T = c445 * c446;
-                    let c448: T = c387 + c447;
-                    let c449: T = c162 * c446;
-                    let c450: T = c389 + c449;
-                    let c451: T = c170 * <T as ::mpc_runtime::Scalar>::constant(40.0);
-                    let c452: T = c445 * c451;
-                    let c453: T = c392 + c452;
-                    let c454: T = c162 * c451;
-                    let c455: T = c394 + c454;
-                    let c456: T = c170 * c451;
-                    let c457: T = c396 + c456;
-                    let c458: T = c178 * <T as ::mpc_runtime::Scalar>::constant(40.0);
-                    let c459: T = c445 * c458;
-                    let c460: T = c399 + c459;
-                    let c461: T = c162 * c458;
-                    let c462: T = c401 + c461;
-                    let c463: T = c170 * c458;
-                    let c464: T = c403 + c463;
-                    let c465: T = c178 * c458;
-                    let c466: T = c405 + c465;
-                    let c467: T = c186 * <T as ::mpc_runtime::Scalar>::constant(40.0);
-                    let c468: T = c445 * c467;
-                    let c469: T = c408 + c468;
-                    let c470: T = c162 * c467;
-                    let c471: T = c410 + c470;
-                    let c472: T = c170 * c467;
-                    let c473: T = c412 + c472;
-                    let c474: T = c178 * c467;
-                    let c475: T = c414 + c474;
-                    let c476: T = c186 * c467;
-                    let c477: T = c416 + c476;
-                    let c478: T = c194 * <T as ::mpc_runtime::Scalar>::constant(40.0);
-                    let c479: T = c445 * c478;
-                    let c480: T = c419 + c479;
-                    let c481: T = c162 * c478;
-                    let c482: T = c421 + c481;
-                    let c483: T = c170 * c478;
-                    let c484: T = c423 + c483;
-                    let c485: T = c178 * c478;
-                    let c486: T = c425 + c485;
-                    let c487: T = c186 * c478;
-                    let c488: T = c427 + c487;
-                    let c489: T = c194 * c478;
-                    let c490: T = c429 + c489;
-                    let c491: T = c202 * <T as ::mpc_runtime::Scalar>::constant(40.0);
-                    let c492: T = c445 * c491;
-                    let c493: T = c432 + c492;
-                    let c494: T = c162 * c491;
-                    let c495: T = c434 + c494;
-                    let c496: T = c170 * c491;
-                    let c497: T = c436 + c496;
-                    let c498: T = c178 * c491;
-                    let c499: T = c438 + c498;
-                    let c500: T = c186 * c491;
-                    let c501: T = c440 + c500;
-                    let c502: T = c194 * c491;
-                    let c503: T = c442 + c502;
-                    let c504: T = c202 * c491;
-                    let c505: T = c444 + c504;
-                    let c506: T = c97 - c103;
-                    let c508: T = c206 * <T as ::mpc_runtime::Scalar>::constant(2.0);
-                    let c509: T = c506 * c508;
-                    let c510: T = c448 + c509;
-                    let c511: T = c206 * c508;
-                    let c512: T = c450 + c511;
-                    let c513: T = c210 * <T as ::mpc_runtime::Scalar>::constant(2.0);
-                    let c514: T = c506 * c513;
-                    let c515: T = c453 + c514;
-                    let c516: T = c206 * c513;
-                    let c517: T = c455 + c516;
-                    let c518: T = c210 * c513;
-                    let c519: T = c457 + c518;
-                    let c520: T = c214 * <T as ::mpc_runtime::Scalar>::constant(2.0);
-                    let c521: T = c506 * c520;
-                    let c522: T = c460 + c521;
-                    let c523: T = c206 * c520;
-                    let c524: T = c462 + c523;
-                    let c525: T = c210 * c520;
-                    let c526: T = c464 + c525;
-                    let c527: T = c214 * c520;
-                    let c528: T = c466 + c527;
-                    let c529: T = c218 * <T as ::mpc_runtime::Scalar>::constant(2.0);
-                    let c530: T = c506 * c529;
-                    let c531: T = c469 + c530;
-                    let c532: T = c206 * c529;
-                    let c533: T = c471 + c532;
-                    let c534: T = c210 * c529;
-                    let c535: T = c473 + c534;
-                    let c536: T = c214 * c529;
-                    let c537: T = c475 + c536;
-                    let c538: T = c218 * c529;
-                    let c539: T = c477 + c538;
-                    let c540: T = c222 * <T as ::mpc_runtime::Scalar>::constant(2.0);
-                    let c541: T = c506 * c540;
-                    let c542: T = c480 + c541;
-                    let c543: T = c206 * c540;
-                    let c544: T = c482 + c543;
-                    let c545: T = c210 * c540;
-                    let c546: T = c484 + c545;
-                    let c547: T = c214 * c540;
-                    let c548: T = c486 + c547;
-                    let c549: T = c218 * c540;
-                    let c550: T = c488 + c549;
-                    let c551: T = c222 * c540;
-                    let c552: T = c490 + c551;
-                    let c553: T = c226 * <T as ::mpc_runtime::Scalar>::constant(2.0);
-                    let c554: T = c506 * c553;
-                    let c555: T = c493 + c554;
-                    let c556: T = c206 * c553;
-                    let c557: T = c495 + c556;
-                    let c558: T = c210 * c553;
-                    let c559: T = c497 + c558;
-                    let c560: T = c214 * c553;
-                    let c561: T = c499 + c560;
-                    let c562: T = c218 * c553;
-                    let c563: T = c501 + c562;
-                    let c564: T = c222 * c553;
-                    let c565: T = c503 + c564;
-                    let c566: T = c226 * c553;
-                    let c567: T = c505 + c566;
-                    let c568: T = c98 - c104;
-                    let c570: T = c232 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                    let c571: T = c568 * c570;
-                    let c572: T = c510 + c571;
-                    let c573: T = c232 * c570;
-                    let c574: T = c512 + c573;
-                    let c575: T = c238 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                    let c576: T = c568 * c575;
-                    let c577: T = c515 + c576;
-                    let c578: T = c232 * c575;
-                    let c579: T = c517 + c578;
-                    let c580: T = c238 * c575;
-                    let c581: T = c519 + c580;
-                    let c582: T = c244 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                    let c583: T = c568 * c582;
-                    let c584: T = c522 + c583;
-                    let c585: T = c232 * c582;
-                    let c586: T = c524 + c585;
-                    let c587: T = c238 * c582;
-                    let c588: T = c526 + c587;
-                    let c589: T = c244 * c582;
-                    let c590: T = c528 + c589;
-                    let c591: T = c250 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                    let c592: T = c568 * c591;
-                    let c593: T = c531 + c592;
-                    let c594: T = c232 * c591;
-                    let c595: T = c533 + c594;
-                    let c596: T = c238 * c591;
-                    let c597: T = c535 + c596;
-                    let c598: T = c244 * c591;
-                    let c599: T = c537 + c598;
-                    let c600: T = c250 * c591;
-                    let c601: T = c539 + c600;
-                    let c602: T = c256 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                    let c603: T = c568 * c602;
-                    let c604: T = c542 + c603;
-                    let c605: T = c232 * c602;
-                    let c606: T = c544 + c605;
-                    let c607: T = c238 * c602;
-                    let c608: T = c546 + c607;
-                    let c609: T = c244 * c602;
-                    let c610: T = c548 + c609;
-                    let c611: T = c250 * c602;
-                    let c612: T = c550 + c611;
-                    let c613: T = c256 * c602;
-                    let c614: T = c552 + c613;
-                    let c615: T = c262 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                    let c616: T = c568 * c615;
-                    let c617: T = c555 + c616;
-                    let c618: T = c232 * c615;
-                    let c619: T = c557 + c618;
-                    let c620: T = c238 * c615;
-                    let c621: T = c559 + c620;
-                    let c622: T = c244 * c615;
-                    let c623: T = c561 + c622;
-                    let c624: T = c250 * c615;
-                    let c625: T = c563 + c624;
-                    let c626: T = c256 * c615;
-                    let c627: T = c565 + c626;
-                    let c628: T = c262 * c615;
-                    let c629: T = c567 + c628;
-                    let c630: T = c99 - c105;
-                    let c631: T = c268 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                    let c632: T = c630 * c631;
-                    let c633: T = c572 + c632;
-                    let c634: T = c268 * c631;
-                    let c635: T = c574 + c634;
-                    let c636: T = c274 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                    let c637: T = c630 * c636;
-                    let c638: T = c577 + c637;
-                    let c639: T = c268 * c636;
-                    let c640: T = c579 + c639;
-                    let c641: T = c274 * c636;
-                    let c642: T = c581 + c641;
-                    let c643: T = c280 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                    let c644: T = c630 * c643;
-                    let c645: T = c584 + c644;
-                    let c646: T = c268 * c643;
-                    let c647: T = c586 + c646;
-                    let c648: T = c274 * c643;
-                    let c649: T = c588 + c648;
-                    let c650: T = c280 * c643;
-                    let c651: T = c590 + c650;
-                    let c652: T = c286 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                    let c653: T = c630 * c652;
-                    let c654: T = c593 + c653;
-                    let c655: T = c268 * c652;
-                    let c656: T = c595 + c655;
-                    let c657: T = c274 * c652;
-                    let c658: T = c597 + c657;
-                    let c659: T = c280 * c652;
-                    let c660: T = c599 + c659;
-                    let c661: T = c286 * c652;
-                    let c662: T = c601 + c661;
-                    let c663: T = c292 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                    let c664: T = c630 * c663;
-                    let c665: T = c604 + c664;
-                    let c666: T = c268 * c663;
-                    let c667: T = c606 + c666;
-                    let c668: T = c274 * c663;
-                    let c669: T = c608 + c668;
-                    let c670: T = c280 * c663;
-                    let c671: T = c610 + c670;
-                    let c672: T = c286 * c663;
-                    let c673: T = c612 + c672;
-                    let c674: T = c292 * c663;
-                    let c675: T = c614 + c674;
-                    let c676: T = c298 * <T as ::mpc_runtime::Scalar>::constant(10.0);
-                    let c677: T = c630 * c676;
-                    let c678: T = c617 + c677;
-                    let c679: T = c268 * c676;
-                    let c680: T = c619 + c679;
-                    let c681: T = c274 * c676;
-                    let c682: T = c621 + c681;
-                    let c683: T = c280 * c676;
-                    let c684: T = c623 + c683;
-                    let c685: T = c286 * c676;
-                    let c686: T = c625 + c685;
-                    let c687: T = c292 * c676;
-                    let c688: T = c627 + c687;
-                    let c689: T = c298 * c676;
-                    let c690: T = c629 + c689;
-                    let c691: T = c100 - c106;
-                    let c692: T = c300 * <T as ::mpc_runtime::Scalar>::constant(2.0);
-                    let c693: T = c691 * c692;
-                    let c694: T = c633 + c693;
-                    let c695: T = c300 * c692;
-                    let c696: T = c635 + c695;
-                    let c697: T = c302 * <T as ::mpc_runtime::Scalar>::constant(2.0);
-                    let c698: T = c691 * c697;
-                    let c699: T = c638 + c698;
-                    let c700: T = c300 * c697;
-                    let c701: T = c640 + c700;
-                    let c702: T = c302 * c697;
-                    let c703: T = c642 + c702;
-                    let c704: T = c304 * <T as ::mpc_runtime::Scalar>::constant(2.0);
-                    let c705: T = c691 * c704;
-                    let c706: T = c645 + c705;
-                    let c707: T = c300 * c704;
-                    let c708: T = c647 + c707;
-                    let c709: T = c302 * c704;
-                    let c710: T = c649 + c709;
-                    let c711: T = c304 * c704;
-                    let c712: T = c651 + c711;
-                    let c713: T = c306 * <T as ::mpc_runtime::Scalar>::constant(2.0);
-                    let c714: T = c691 * c713;
-                    let c715: T = c654 + c714;
-                    let c716: T = c300 * c713;
-                    let c717: T = c656 + c716;
-                    let c718: T = c302 * c713;
-                    let c719: T = c658 + c718;
-                    let c720: T = c304 * c713;
-                    let c721: T = c660 + c720;
-                    let c722: T = c306 * c713;
-                    let c723: T = c662 + c722;
-                    let c724: T = c308 * <T as ::mpc_runtime::Scalar>::constant(2.0);
-                    let c725: T = c691 * c724;
-                    let c726: T = c665 + c725;
-                    let c727: T = c300 * c724;
-                    let c728: T = c667 + c727;
-                    let c729: T = c302 * c724;
-                    let c730: T = c669 + c729;
-                    let c731: T = c304 * c724;
-                    let c732: T = c671 + c731;
-                    let c733: T = c306 * c724;
-                    let c734: T = c673 + c733;
-                    let c735: T = c308 * c724;
-                    let c736: T = c675 + c735;
-                    let c737: T = c310 * <T as ::mpc_runtime::Scalar>::constant(2.0);
-                    let c738: T = c691 * c737;
-                    let c739: T = c678 + c738;
-                    let c740: T = c300 * c737;
-                    let c741: T = c680 + c740;
-                    let c742: T = c302 * c737;
-                    let c743: T = c682 + c742;
-                    let c744: T = c304 * c737;
-                    let c745: T = c684 + c744;
-                    let c746: T = c306 * c737;
-                    let c747: T = c686 + c746;
-                    let c748: T = c308 * c737;
-                    let c749: T = c688 + c748;
-                    let c750: T = c310 * c737;
-                    let c751: T = c690 + c750;
+                    let c74: T = self.jac[k][0];
+                    let c76: T = self.jac[k][1];
+                    let c77: T = self.jac[k][2];
+                    let c78: T = self.jac[k][3];
+                    let c79: T = self.jac[k][4];
+                    let c80: T = self.jac[k][5];
+                    let c81: T = self.jac[k][6];
+                    let c82: T = self.jac[k][7];
+                    let c83: T = self.jac[k][8];
+                    let c84: T = self.jac[k][9];
+                    let c85: T = self.jac[k][10];
+                    let c86: T = self.jac[k][11];
+                    let c89: T = self.jac[k][12];
+                    let c90: T = self.jac[k][13];
+                    let c91: T = self.jac[k][14];
+                    let c92: T = self.jac[k][15];
+                    let c97: T = self.obs[k][2];
+                    let c114: T = self.sens[0][0] + c19 * c74 + c25 * T::constant(0.05)
+                        + c37 * c76 + c70 * c83;
+                    let c122: T = self.sens[0][1] + c20 * c74 + c26 * T::constant(0.05)
+                        + c38 * c76 + c70 * c84;
+                    let c130: T = self.sens[0][2] + c21 * c74 + c27 * T::constant(0.05)
+                        + c39 * c76 + c71 * c83;
+                    let c138: T = self.sens[0][3] + c22 * c74 + c28 * T::constant(0.05)
+                        + c40 * c76 + c71 * c84;
+                    let c146: T = self.sens[0][4] + c23 * c74 + c29 * T::constant(0.05)
+                        + c41 * c76 + c72 * c83;
+                    let c154: T = self.sens[0][5] + c24 * c74 + c30 * T::constant(0.05)
+                        + c42 * c76 + c72 * c84;
+                    let c162: T = self.sens[1][0] + c19 * c77 + c31 * T::constant(0.05)
+                        + c37 * c78 + c70 * c85;
+                    let c170: T = self.sens[1][1] + c20 * c77 + c32 * T::constant(0.05)
+                        + c38 * c78 + c70 * c86;
+                    let c178: T = self.sens[1][2] + c21 * c77 + c33 * T::constant(0.05)
+                        + c39 * c78 + c71 * c85;
+                    let c186: T = self.sens[1][3] + c22 * c77 + c34 * T::constant(0.05)
+                        + c40 * c78 + c71 * c86;
+                    let c194: T = self.sens[1][4] + c23 * c77 + c35 * T::constant(0.05)
+                        + c41 * c78 + c72 * c85;
+                    let c202: T = self.sens[1][5] + c24 * c77 + c36 * T::constant(0.05)
+                        + c42 * c78 + c72 * c86;
+                    let c206: T = c19 + c37 * T::constant(0.05)
+                        + c70 * T::constant(0.046875);
+                    let c210: T = c20 + c38 * T::constant(0.05)
+                        + c70 * T::constant(-0.046875);
+                    let c214: T = c21 + c39 * T::constant(0.05)
+                        + c71 * T::constant(0.046875);
+                    let c218: T = c22 + c40 * T::constant(0.05)
+                        + c71 * T::constant(-0.046875);
+                    let c222: T = c23 + c41 * T::constant(0.05)
+                        + c72 * T::constant(0.046875);
+                    let c226: T = c24 + c42 * T::constant(0.05)
+                        + c72 * T::constant(-0.046875);
+                    let c232: T = c25 + c19 * c79 + c37 * c80 + c70 * c89;
+                    let c238: T = c26 + c20 * c79 + c38 * c80 + c70 * c90;
+                    let c244: T = c27 + c21 * c79 + c39 * c80 + c71 * c89;
+                    let c250: T = c28 + c22 * c79 + c40 * c80 + c71 * c90;
+                    let c256: T = c29 + c23 * c79 + c41 * c80 + c72 * c89;
+                    let c262: T = c30 + c24 * c79 + c42 * c80 + c72 * c90;
+                    let c268: T = c31 + c19 * c81 + c37 * c82 + c70 * c91;
+                    let c274: T = c32 + c20 * c81 + c38 * c82 + c70 * c92;
+                    let c280: T = c33 + c21 * c81 + c39 * c82 + c71 * c91;
+                    let c286: T = c34 + c22 * c81 + c40 * c82 + c71 * c92;
+                    let c292: T = c35 + c23 * c81 + c41 * c82 + c72 * c91;
+                    let c298: T = c36 + c24 * c81 + c42 * c82 + c72 * c92;
+                    let c300: T = c37 + c70 * T::constant(1.875);
+                    let c302: T = c38 + c70 * T::constant(-1.875);
+                    let c304: T = c39 + c71 * T::constant(1.875);
+                    let c306: T = c40 + c71 * T::constant(-1.875);
+                    let c308: T = c41 + c72 * T::constant(1.875);
+                    let c310: T = c42 + c72 * T::constant(-1.875);
+                    let c346: T = c97 - moves[0][0] * c206 - moves[0][1] * c210
+                        - moves[1][0] * c214 - moves[1][1] * c218 - moves[2][0] * c222
+                        - moves[2][1] * c226;
+                    let c383: T = self.obs[k][0] - reference.track[k][0];
+                    let c385: T = c114 * T::constant(40.0);
+                    let c390: T = c122 * T::constant(40.0);
+                    let c397: T = c130 * T::constant(40.0);
+                    let c406: T = c138 * T::constant(40.0);
+                    let c417: T = c146 * T::constant(40.0);
+                    let c430: T = c154 * T::constant(40.0);
+                    let c445: T = self.obs[k][1] - reference.track[k][1];
+                    let c446: T = c162 * T::constant(40.0);
+                    let c451: T = c170 * T::constant(40.0);
+                    let c458: T = c178 * T::constant(40.0);
+                    let c467: T = c186 * T::constant(40.0);
+                    let c478: T = c194 * T::constant(40.0);
+                    let c491: T = c202 * T::constant(40.0);
+                    let c506: T = c97 - reference.track[k][2];
+                    let c508: T = c206 * T::constant(2.0);
+                    let c513: T = c210 * T::constant(2.0);
+                    let c520: T = c214 * T::constant(2.0);
+                    let c529: T = c218 * T::constant(2.0);
+                    let c540: T = c222 * T::constant(2.0);
+                    let c553: T = c226 * T::constant(2.0);
+                    let c568: T = self.obs[k][3] - reference.track[k][3];
+                    let c570: T = c232 * T::constant(10.0);
+                    let c575: T = c238 * T::constant(10.0);
+                    let c582: T = c244 * T::constant(10.0);
+                    let c591: T = c250 * T::constant(10.0);
+                    let c602: T = c256 * T::constant(10.0);
+                    let c615: T = c262 * T::constant(10.0);
+                    let c630: T = self.obs[k][4] - reference.track[k][4];
+                    let c631: T = c268 * T::constant(10.0);
+                    let c636: T = c274 * T::constant(10.0);
+                    let c643: T = c280 * T::constant(10.0);
+                    let c652: T = c286 * T::constant(10.0);
+                    let c663: T = c292 * T::constant(10.0);
+                    let c676: T = c298 * T::constant(10.0);
+                    let c691: T = self.obs[k][5] - reference.track[k][5];
+                    let c692: T = c300 * T::constant(2.0);
+                    let c694: T = self.gsum[0] + c383 * c385 + c445 * c446 + c506 * c508
+                        + c568 * c570 + c630 * c631 + c691 * c692;
+                    let c696: T = self.hsum[0][0] + c114 * c385 + c162 * c446
+                        + c206 * c508 + c232 * c570 + c268 * c631 + c300 * c692;
+                    let c697: T = c302 * T::constant(2.0);
+                    let c699: T = self.gsum[1] + c383 * c390 + c445 * c451 + c506 * c513
+                        + c568 * c575 + c630 * c636 + c691 * c697;
+                    let c701: T = self.hsum[1][0] + c114 * c390 + c162 * c451
+                        + c206 * c513 + c232 * c575 + c268 * c636 + c300 * c697;
+                    let c703: T = self.hsum[1][1] + c122 * c390 + c170 * c451
+                        + c210 * c513 + c238 * c575 + c274 * c636 + c302 * c697;
+                    let c704: T = c304 * T::constant(2.0);
+                    let c706: T = self.gsum[2] + c383 * c397 + c445 * c458 + c506 * c520
+                        + c568 * c582 + c630 * c643 + c691 * c704;
+                    let c708: T = self.hsum[2][0] + c114 * c397 + c162 * c458
+                        + c206 * c520 + c232 * c582 + c268 * c643 + c300 * c704;
+                    let c710: T = self.hsum[2][1] + c122 * c397 + c170 * c458
+                        + c210 * c520 + c238 * c582 + c274 * c643 + c302 * c704;
+                    let c712: T = self.hsum[2][2] + c130 * c397 + c178 * c458
+                        + c214 * c520 + c244 * c582 + c280 * c643 + c304 * c704;
+                    let c713: T = c306 * T::constant(2.0);
+                    let c715: T = self.gsum[3] + c383 * c406 + c445 * c467 + c506 * c529
+                        + c568 * c591 + c630 * c652 + c691 * c713;
+                    let c717: T = self.hsum[3][0] + c114 * c406 + c162 * c467
+                        + c206 * c529 + c232 * c591 + c268 * c652 + c300 * c713;
+                    let c719: T = self.hsum[3][1] + c122 * c406 + c170 * c467
+                        + c210 * c529 + c238 * c591 + c274 * c652 + c302 * c713;
+                    let c721: T = self.hsum[3][2] + c130 * c406 + c178 * c467
+                        + c214 * c529 + c244 * c591 + c280 * c652 + c304 * c713;
+                    let c723: T = self.hsum[3][3] + c138 * c406 + c186 * c467
+                        + c218 * c529 + c250 * c591 + c286 * c652 + c306 * c713;
+                    let c724: T = c308 * T::constant(2.0);
+                    let c726: T = self.gsum[4] + c383 * c417 + c445 * c478 + c506 * c540
+                        + c568 * c602 + c630 * c663 + c691 * c724;
+                    let c728: T = self.hsum[4][0] + c114 * c417 + c162 * c478
+                        + c206 * c540 + c232 * c602 + c268 * c663 + c300 * c724;
+                    let c730: T = self.hsum[4][1] + c122 * c417 + c170 * c478
+                        + c210 * c540 + c238 * c602 + c274 * c663 + c302 * c724;
+                    let c732: T = self.hsum[4][2] + c130 * c417 + c178 * c478
+                        + c214 * c540 + c244 * c602 + c280 * c663 + c304 * c724;
+                    let c734: T = self.hsum[4][3] + c138 * c417 + c186 * c478
+                        + c218 * c540 + c250 * c602 + c286 * c663 + c306 * c724;
+                    let c736: T = self.hsum[4][4] + c146 * c417 + c194 * c478
+                        + c222 * c540 + c256 * c602 + c292 * c663 + c308 * c724;
+                    let c737: T = c310 * T::constant(2.0);
+                    let c739: T = self.gsum[5] + c383 * c430 + c445 * c491 + c506 * c553
+                        + c568 * c615 + c630 * c676 + c691 * c737;
+                    let c741: T = self.hsum[5][0] + c114 * c430 + c162 * c491
+                        + c206 * c553 + c232 * c615 + c268 * c676 + c300 * c737;
+                    let c743: T = self.hsum[5][1] + c122 * c430 + c170 * c491
+                        + c210 * c553 + c238 * c615 + c274 * c676 + c302 * c737;
+                    let c745: T = self.hsum[5][2] + c130 * c430 + c178 * c491
+                        + c214 * c553 + c244 * c615 + c280 * c676 + c304 * c737;
+                    let c747: T = self.hsum[5][3] + c138 * c430 + c186 * c491
+                        + c218 * c553 + c250 * c615 + c286 * c676 + c306 * c737;
+                    let c749: T = self.hsum[5][4] + c146 * c430 + c194 * c491
+                        + c222 * c553 + c256 * c615 + c292 * c676 + c308 * c737;
+                    let c751: T = self.hsum[5][5] + c154 * c430 + c202 * c491
+                        + c226 * c553 + c262 * c615 + c298 * c676 + c310 * c737;
                     self.sens[0usize][0usize] = c114;
                     self.sens[0usize][1usize] = c122;
                     self.sens[0usize][2usize] = c130;
@@ -2736,20 +1457,20 @@ for QuadrotorKernels<T> {
                     self.gsum[3usize] = c715;
                     self.gsum[4usize] = c726;
                     self.gsum[5usize] = c739;
-                    qp.a[0usize + k][0usize] = c206;
-                    qp.a[0usize + k][1usize] = c210;
-                    qp.a[0usize + k][2usize] = c214;
-                    qp.a[0usize + k][3usize] = c218;
-                    qp.a[0usize + k][4usize] = c222;
-                    qp.a[0usize + k][5usize] = c226;
-                    self.offset[0usize + k] = c346;
-                    qp.a[20usize + k][0usize] = c206;
-                    qp.a[20usize + k][1usize] = c210;
-                    qp.a[20usize + k][2usize] = c214;
-                    qp.a[20usize + k][3usize] = c218;
-                    qp.a[20usize + k][4usize] = c222;
-                    qp.a[20usize + k][5usize] = c226;
-                    self.offset[20usize + k] = c346;
+                    qp.a[0 + k][0] = c206;
+                    qp.a[0 + k][1] = c210;
+                    qp.a[0 + k][2] = c214;
+                    qp.a[0 + k][3] = c218;
+                    qp.a[0 + k][4] = c222;
+                    qp.a[0 + k][5] = c226;
+                    self.offset[0 + k] = c346;
+                    qp.a[20 + k][0] = c206;
+                    qp.a[20 + k][1] = c210;
+                    qp.a[20 + k][2] = c214;
+                    qp.a[20 + k][3] = c218;
+                    qp.a[20 + k][4] = c222;
+                    qp.a[20 + k][5] = c226;
+                    self.offset[20 + k] = c346;
                 }
             }
         }
@@ -2772,14 +1493,8 @@ for QuadrotorKernels<T> {
     ) {
         let p = params.scalars();
         let uprev = reference.previous_input.to_array();
-        let lo: [T; 2usize] = [
-            <T as ::mpc_runtime::Scalar>::constant(0.0),
-            <T as ::mpc_runtime::Scalar>::constant(0.0),
-        ];
-        let hi: [T; 2usize] = [
-            <T as ::mpc_runtime::Scalar>::constant(4.0),
-            <T as ::mpc_runtime::Scalar>::constant(4.0),
-        ];
+        let lo: [T; 2usize] = [T::constant(0.0), T::constant(0.0)];
+        let hi: [T; 2usize] = [T::constant(4.0), T::constant(4.0)];
         for j in 0..3usize {
             for i in 0..2usize {
                 qp.lb[j * 2usize + i] = lo[i];
@@ -2788,11 +1503,11 @@ for QuadrotorKernels<T> {
         }
         for k in 0..20usize {
             let r = 0usize + k;
-            qp.lba[r] = <T as ::mpc_runtime::Scalar>::constant(-0.6) - self.offset[r];
+            qp.lba[r] = T::constant(-0.6) - self.offset[r];
         }
         for k in 0..20usize {
             let r = 20usize + k;
-            qp.uba[r] = <T as ::mpc_runtime::Scalar>::constant(0.6) - self.offset[r];
+            qp.uba[r] = T::constant(0.6) - self.offset[r];
         }
     }
     fn increment_limits(params: &QuadrotorParams<T>) -> [(T, T); 2usize] {
@@ -2831,30 +1546,26 @@ for QuadrotorKernels<T> {
             self.jac[k] = jac;
             let (obs, obs_jac) = Quadrotor::observe(&next, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(20.0) * e * e;
+            cost += T::constant(20.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(20.0) * e * e;
+            cost += T::constant(20.0) * e * e;
             let e = obs[2usize] - reference.track[k][2usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(1.0) * e * e;
-            let v = <T as ::mpc_runtime::Scalar>::constant(-0.6) - obs[2usize];
+            cost += T::constant(1.0) * e * e;
+            let v = T::constant(-0.6) - obs[2usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
             }
-            let v = obs[2usize] - <T as ::mpc_runtime::Scalar>::constant(0.6);
+            let v = obs[2usize] - T::constant(0.6);
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
             }
             if k == 19usize {
                 let e = obs[3usize] - reference.track[k][3usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+                cost += T::constant(5.0) * e * e;
                 let e = obs[4usize] - reference.track[k][4usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+                cost += T::constant(5.0) * e * e;
                 let e = obs[5usize] - reference.track[k][5usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(1.0) * e * e;
+                cost += T::constant(1.0) * e * e;
             }
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
@@ -2870,88 +1581,77 @@ for QuadrotorKernels<T> {
         for k in (0..20usize).rev() {
             let obs = &self.obs[k];
             let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
-            dy[0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(40.0)
-                    * (obs[0usize] - reference.track[k][0usize]);
-            dy[1usize]
-                += <T as ::mpc_runtime::Scalar>::constant(40.0)
-                    * (obs[1usize] - reference.track[k][1usize]);
-            dy[2usize]
-                += <T as ::mpc_runtime::Scalar>::constant(2.0)
-                    * (obs[2usize] - reference.track[k][2usize]);
-            let v = <T as ::mpc_runtime::Scalar>::constant(-0.6) - obs[2usize];
+            dy[0usize] += T::constant(40.0) * (obs[0usize] - reference.track[k][0usize]);
+            dy[1usize] += T::constant(40.0) * (obs[1usize] - reference.track[k][1usize]);
+            dy[2usize] += T::constant(2.0) * (obs[2usize] - reference.track[k][2usize]);
+            let v = T::constant(-0.6) - obs[2usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
                 dy[2usize]
                     += -<T as ::mpc_runtime::Real>::ONE
-                        * (<T as ::mpc_runtime::Scalar>::constant(100.0)
-                            + <T as ::mpc_runtime::Scalar>::constant(2.0) * v);
+                        * (T::constant(100.0) + T::constant(2.0) * v);
             }
-            let v = obs[2usize] - <T as ::mpc_runtime::Scalar>::constant(0.6);
+            let v = obs[2usize] - T::constant(0.6);
             if v > <T as ::mpc_runtime::Real>::ZERO {
                 dy[2usize]
                     += <T as ::mpc_runtime::Real>::ONE
-                        * (<T as ::mpc_runtime::Scalar>::constant(100.0)
-                            + <T as ::mpc_runtime::Scalar>::constant(2.0) * v);
+                        * (T::constant(100.0) + T::constant(2.0) * v);
             }
             if k == 19usize {
                 dy[3usize]
-                    += <T as ::mpc_runtime::Scalar>::constant(10.0)
-                        * (obs[3usize] - reference.track[k][3usize]);
+                    += T::constant(10.0) * (obs[3usize] - reference.track[k][3usize]);
                 dy[4usize]
-                    += <T as ::mpc_runtime::Scalar>::constant(10.0)
-                        * (obs[4usize] - reference.track[k][4usize]);
+                    += T::constant(10.0) * (obs[4usize] - reference.track[k][4usize]);
                 dy[5usize]
-                    += <T as ::mpc_runtime::Scalar>::constant(2.0)
-                        * (obs[5usize] - reference.track[k][5usize]);
+                    += T::constant(2.0) * (obs[5usize] - reference.track[k][5usize]);
             }
             let c: [[T; 6usize]; 6usize] = [
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    T::constant(1.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
                 ],
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(1.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
                 ],
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(1.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
                 ],
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(1.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
                 ],
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(1.0),
+                    T::constant(0.0),
                 ],
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(1.0),
                 ],
             ];
             for o in 0..6usize {
@@ -2962,16 +1662,10 @@ for QuadrotorKernels<T> {
             let b: [[T; 2usize]; 6usize] = [
                 [self.jac[k][8usize], self.jac[k][9usize]],
                 [self.jac[k][10usize], self.jac[k][11usize]],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.046875),
-                    <T as ::mpc_runtime::Scalar>::constant(-0.046875),
-                ],
+                [T::constant(0.046875), T::constant(-0.046875)],
                 [self.jac[k][12usize], self.jac[k][13usize]],
                 [self.jac[k][14usize], self.jac[k][15usize]],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(1.875),
-                    <T as ::mpc_runtime::Scalar>::constant(-1.875),
-                ],
+                [T::constant(1.875), T::constant(-1.875)],
             ];
             let m = k.min(2usize);
             for i in 0..2usize {
@@ -2981,52 +1675,52 @@ for QuadrotorKernels<T> {
             }
             let a: [[T; 6usize]; 6usize] = [
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    T::constant(1.0),
+                    T::constant(0.0),
                     self.jac[k][0usize],
-                    <T as ::mpc_runtime::Scalar>::constant(0.05),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    T::constant(0.05),
+                    T::constant(0.0),
                     self.jac[k][1usize],
                 ],
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    T::constant(0.0),
+                    T::constant(1.0),
                     self.jac[k][2usize],
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.05),
+                    T::constant(0.0),
+                    T::constant(0.05),
                     self.jac[k][3usize],
                 ],
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.05),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(1.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.05),
                 ],
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
                     self.jac[k][4usize],
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    T::constant(1.0),
+                    T::constant(0.0),
                     self.jac[k][5usize],
                 ],
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
                     self.jac[k][6usize],
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    T::constant(0.0),
+                    T::constant(1.0),
                     self.jac[k][7usize],
                 ],
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(1.0),
                 ],
             ];
             lambda = ::core::array::from_fn(|i| {
@@ -3040,44 +1734,34 @@ for QuadrotorKernels<T> {
         for j in 0..3usize {
             let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
             grad[j * 2usize + 0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.1)
-                    * (moves[j][0usize] - uref[0usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0)
-                        * (moves[j][0usize] - previous);
+                += T::constant(0.1) * (moves[j][0usize] - uref[0usize])
+                    + T::constant(0.0) * (moves[j][0usize] - previous);
             if j > 0 {
                 grad[(j - 1) * 2usize + 0usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.0)
-                        * (moves[j][0usize] - previous);
+                    -= T::constant(0.0) * (moves[j][0usize] - previous);
             }
         }
         for j in 0..3usize {
             let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
             grad[j * 2usize + 1usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.1)
-                    * (moves[j][1usize] - uref[1usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0)
-                        * (moves[j][1usize] - previous);
+                += T::constant(0.1) * (moves[j][1usize] - uref[1usize])
+                    + T::constant(0.0) * (moves[j][1usize] - previous);
             if j > 0 {
                 grad[(j - 1) * 2usize + 1usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.0)
-                        * (moves[j][1usize] - previous);
+                    -= T::constant(0.0) * (moves[j][1usize] - previous);
             }
         }
         for j in 0..3usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.05) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.05) * e * e + T::constant(0.0) * d * d;
         }
         for j in 0..3usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.05) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.05) * e * e + T::constant(0.0) * d * d;
         }
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -3105,47 +1789,39 @@ for QuadrotorKernels<T> {
             states[k] = x;
             let obs = Quadrotor::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(20.0) * e * e;
+            cost += T::constant(20.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(20.0) * e * e;
+            cost += T::constant(20.0) * e * e;
             let e = obs[2usize] - reference.track[k][2usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(1.0) * e * e;
-            let v = <T as ::mpc_runtime::Scalar>::constant(-0.6) - obs[2usize];
+            cost += T::constant(1.0) * e * e;
+            let v = T::constant(-0.6) - obs[2usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
             }
-            let v = obs[2usize] - <T as ::mpc_runtime::Scalar>::constant(0.6);
+            let v = obs[2usize] - T::constant(0.6);
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
             }
             if k == 19usize {
                 let e = obs[3usize] - reference.track[k][3usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+                cost += T::constant(5.0) * e * e;
                 let e = obs[4usize] - reference.track[k][4usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+                cost += T::constant(5.0) * e * e;
                 let e = obs[5usize] - reference.track[k][5usize];
-                cost += <T as ::mpc_runtime::Scalar>::constant(1.0) * e * e;
+                cost += T::constant(1.0) * e * e;
             }
         }
         for j in 0..3usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.05) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.05) * e * e + T::constant(0.0) * d * d;
         }
         for j in 0..3usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.05) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.05) * e * e + T::constant(0.0) * d * d;
         }
         (cost, states)
     }

@@ -173,18 +173,10 @@ impl RateLimited {
         u: &[S; 2usize],
         p: &[S; 1usize],
     ) -> [S; 2usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = u[0usize];
-        let t3: S = u[1usize];
-        let t6: S = t0 * <S as ::mpc_runtime::Scalar>::constant(-0.5);
-        let t8: S = t1 * <S as ::mpc_runtime::Scalar>::constant(0.2);
-        let t9: S = t6 + t8;
-        let t10: S = t2 + t9;
-        let t12: S = t0 * <S as ::mpc_runtime::Scalar>::constant(0.3);
-        let t14: S = t1 * <S as ::mpc_runtime::Scalar>::constant(0.4);
-        let t15: S = t12 - t14;
-        let t16: S = t3 + t15;
+        let t0: S = x[0];
+        let t1: S = x[1];
+        let t10: S = u[0] + (t0 * S::constant(-0.5) + t1 * S::constant(0.2));
+        let t16: S = u[1] + (t0 * S::constant(0.3) - t1 * S::constant(0.4));
         [t10, t16]
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
@@ -195,22 +187,14 @@ impl RateLimited {
         u: &[S; 2usize],
         p: &[S; 1usize],
     ) -> [S; 2usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = u[0usize];
-        let t3: S = u[1usize];
-        let t6: S = t0 * <S as ::mpc_runtime::Scalar>::constant(-0.5);
-        let t8: S = t1 * <S as ::mpc_runtime::Scalar>::constant(0.2);
-        let t9: S = t6 + t8;
-        let t10: S = t2 + t9;
-        let t12: S = t0 * <S as ::mpc_runtime::Scalar>::constant(0.3);
-        let t14: S = t1 * <S as ::mpc_runtime::Scalar>::constant(0.4);
-        let t15: S = t12 - t14;
-        let t16: S = t3 + t15;
-        let t18: S = t10 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t19: S = t0 + t18;
-        let t20: S = t16 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t21: S = t1 + t20;
+        let t0: S = x[0];
+        let t1: S = x[1];
+        let t19: S = t0
+            + (u[0] + (t0 * S::constant(-0.5) + t1 * S::constant(0.2)))
+                * S::constant(0.1);
+        let t21: S = t1
+            + (u[1] + (t0 * S::constant(0.3) - t1 * S::constant(0.4)))
+                * S::constant(0.1);
         [t19, t21]
     }
     /// The declared outputs.
@@ -230,22 +214,14 @@ impl RateLimited {
         u: &[S; 2usize],
         p: &[S; 1usize],
     ) -> ([S; 2usize], [S; 0usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = u[0usize];
-        let t3: S = u[1usize];
-        let t6: S = t0 * <S as ::mpc_runtime::Scalar>::constant(-0.5);
-        let t8: S = t1 * <S as ::mpc_runtime::Scalar>::constant(0.2);
-        let t9: S = t6 + t8;
-        let t10: S = t2 + t9;
-        let t12: S = t0 * <S as ::mpc_runtime::Scalar>::constant(0.3);
-        let t14: S = t1 * <S as ::mpc_runtime::Scalar>::constant(0.4);
-        let t15: S = t12 - t14;
-        let t16: S = t3 + t15;
-        let t18: S = t10 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t19: S = t0 + t18;
-        let t20: S = t16 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t21: S = t1 + t20;
+        let t0: S = x[0];
+        let t1: S = x[1];
+        let t19: S = t0
+            + (u[0] + (t0 * S::constant(-0.5) + t1 * S::constant(0.2)))
+                * S::constant(0.1);
+        let t21: S = t1
+            + (u[1] + (t0 * S::constant(0.3) - t1 * S::constant(0.4)))
+                * S::constant(0.1);
         ([t19, t21], [])
     }
     ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
@@ -255,8 +231,8 @@ impl RateLimited {
         x: &[S; 2usize],
         p: &[S; 1usize],
     ) -> ([S; 2usize], [S; 0usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
+        let t0: S = x[0];
+        let t1: S = x[1];
         ([t0, t1], [])
     }
     /// The observed quantities alone (what the objective needs).
@@ -266,8 +242,8 @@ impl RateLimited {
         x: &[S; 2usize],
         p: &[S; 1usize],
     ) -> [S; 2usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
+        let t0: S = x[0];
+        let t1: S = x[1];
         [t0, t1]
     }
 }
@@ -388,178 +364,70 @@ for RateLimitedKernels<T> {
     const GRADIENT_OPERATIONS: usize = RateLimited::GRADIENT_OPERATIONS;
     const OBJECTIVE_OPERATIONS: usize = RateLimited::OBJECTIVE_OPERATIONS;
     fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 6usize>) {
-        qp.h[0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(1.182184704265502);
-        qp.h[1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.1811768896754973,
-        );
-        qp.h[0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.1811768896754973,
-        );
-        qp.h[1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            1.2411566986777387,
-        );
-        qp.h[2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.4915317197768453,
-        );
-        qp.h[0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.4915317197768453,
-        );
-        qp.h[2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.1671001899584653,
-        );
-        qp.h[1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.1671001899584653,
-        );
-        qp.h[2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            1.1429070060204276,
-        );
-        qp.h[3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.17431901591662544,
-        );
-        qp.h[0usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.17431901591662544,
-        );
-        qp.h[3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.5477236404985101,
-        );
-        qp.h[1usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.5477236404985101,
-        );
-        qp.h[3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.15900213524797574,
-        );
-        qp.h[2usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.15900213524797574,
-        );
-        qp.h[3usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(1.195566247701615);
-        qp.h[4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.6227023047051489,
-        );
-        qp.h[0usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.6227023047051489,
-        );
-        qp.h[4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.15245169315906448,
-        );
-        qp.h[1usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.15245169315906448,
-        );
-        qp.h[4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.45088946864403223,
-        );
-        qp.h[2usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.45088946864403223,
-        );
-        qp.h[4usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.14524364977727486,
-        );
-        qp.h[3usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.14524364977727486,
-        );
-        qp.h[4usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
-            1.1008169633585176,
-        );
-        qp.h[5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.16548434356512753,
-        );
-        qp.h[0usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.16548434356512753,
-        );
-        qp.h[5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.675702715245134);
-        qp.h[1usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(0.675702715245134);
-        qp.h[5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.15206702695322408,
-        );
-        qp.h[2usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.15206702695322408,
-        );
-        qp.h[5usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.5006889319854892,
-        );
-        qp.h[3usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.5006889319854892,
-        );
-        qp.h[5usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.13711178178135883,
-        );
-        qp.h[4usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.13711178178135883,
-        );
-        qp.h[5usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
-            1.1470278086977728,
-        );
-        qp.h[6usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            2.7278534123170672,
-        );
-        qp.h[0usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(
-            2.7278534123170672,
-        );
-        qp.h[6usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.6762149355863833,
-        );
-        qp.h[1usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.6762149355863833,
-        );
-        qp.h[6usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            2.8510564272073657,
-        );
-        qp.h[2usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(
-            2.8510564272073657,
-        );
-        qp.h[6usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.6449935490023294,
-        );
-        qp.h[3usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.6449935490023294,
-        );
-        qp.h[6usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
-            2.7818568835297355,
-        );
-        qp.h[4usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(
-            2.7818568835297355,
-        );
-        qp.h[6usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.6097462618038902,
-        );
-        qp.h[5usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.6097462618038902,
-        );
-        qp.h[6usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(
-            21.706172232784834,
-        );
-        qp.h[7usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.8394130686211416,
-        );
-        qp.h[0usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.8394130686211416,
-        );
-        qp.h[7usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(2.997552485420968);
-        qp.h[1usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(2.997552485420968);
-        qp.h[7usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.7855057837542978,
-        );
-        qp.h[2usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.7855057837542978,
-        );
-        qp.h[7usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            3.1060858018186273,
-        );
-        qp.h[3usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(
-            3.1060858018186273,
-        );
-        qp.h[7usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.7251513916497334,
-        );
-        qp.h[4usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.7251513916497334,
-        );
-        qp.h[7usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(3.020398722901701);
-        qp.h[5usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(3.020398722901701);
-        qp.h[7usize][6usize] = <T as ::mpc_runtime::Scalar>::constant(3.201340956955231);
-        qp.h[6usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(3.201340956955231);
-        qp.h[7usize][7usize] = <T as ::mpc_runtime::Scalar>::constant(
-            22.881137862663106,
-        );
+        qp.h[0][0] = T::constant(1.182184704265502);
+        qp.h[1][0] = T::constant(0.1811768896754973);
+        qp.h[0][1] = T::constant(0.1811768896754973);
+        qp.h[1][1] = T::constant(1.2411566986777387);
+        qp.h[2][0] = T::constant(0.4915317197768453);
+        qp.h[0][2] = T::constant(0.4915317197768453);
+        qp.h[2][1] = T::constant(0.1671001899584653);
+        qp.h[1][2] = T::constant(0.1671001899584653);
+        qp.h[2][2] = T::constant(1.1429070060204276);
+        qp.h[3][0] = T::constant(0.17431901591662544);
+        qp.h[0][3] = T::constant(0.17431901591662544);
+        qp.h[3][1] = T::constant(0.5477236404985101);
+        qp.h[1][3] = T::constant(0.5477236404985101);
+        qp.h[3][2] = T::constant(0.15900213524797574);
+        qp.h[2][3] = T::constant(0.15900213524797574);
+        qp.h[3][3] = T::constant(1.195566247701615);
+        qp.h[4][0] = T::constant(0.6227023047051489);
+        qp.h[0][4] = T::constant(0.6227023047051489);
+        qp.h[4][1] = T::constant(0.15245169315906448);
+        qp.h[1][4] = T::constant(0.15245169315906448);
+        qp.h[4][2] = T::constant(0.45088946864403223);
+        qp.h[2][4] = T::constant(0.45088946864403223);
+        qp.h[4][3] = T::constant(0.14524364977727486);
+        qp.h[3][4] = T::constant(0.14524364977727486);
+        qp.h[4][4] = T::constant(1.1008169633585176);
+        qp.h[5][0] = T::constant(0.16548434356512753);
+        qp.h[0][5] = T::constant(0.16548434356512753);
+        qp.h[5][1] = T::constant(0.675702715245134);
+        qp.h[1][5] = T::constant(0.675702715245134);
+        qp.h[5][2] = T::constant(0.15206702695322408);
+        qp.h[2][5] = T::constant(0.15206702695322408);
+        qp.h[5][3] = T::constant(0.5006889319854892);
+        qp.h[3][5] = T::constant(0.5006889319854892);
+        qp.h[5][4] = T::constant(0.13711178178135883);
+        qp.h[4][5] = T::constant(0.13711178178135883);
+        qp.h[5][5] = T::constant(1.1470278086977728);
+        qp.h[6][0] = T::constant(2.7278534123170672);
+        qp.h[0][6] = T::constant(2.7278534123170672);
+        qp.h[6][1] = T::constant(0.6762149355863833);
+        qp.h[1][6] = T::constant(0.6762149355863833);
+        qp.h[6][2] = T::constant(2.8510564272073657);
+        qp.h[2][6] = T::constant(2.8510564272073657);
+        qp.h[6][3] = T::constant(0.6449935490023294);
+        qp.h[3][6] = T::constant(0.6449935490023294);
+        qp.h[6][4] = T::constant(2.7818568835297355);
+        qp.h[4][6] = T::constant(2.7818568835297355);
+        qp.h[6][5] = T::constant(0.6097462618038902);
+        qp.h[5][6] = T::constant(0.6097462618038902);
+        qp.h[6][6] = T::constant(21.706172232784834);
+        qp.h[7][0] = T::constant(0.8394130686211416);
+        qp.h[0][7] = T::constant(0.8394130686211416);
+        qp.h[7][1] = T::constant(2.997552485420968);
+        qp.h[1][7] = T::constant(2.997552485420968);
+        qp.h[7][2] = T::constant(0.7855057837542978);
+        qp.h[2][7] = T::constant(0.7855057837542978);
+        qp.h[7][3] = T::constant(3.1060858018186273);
+        qp.h[3][7] = T::constant(3.1060858018186273);
+        qp.h[7][4] = T::constant(0.7251513916497334);
+        qp.h[4][7] = T::constant(0.7251513916497334);
+        qp.h[7][5] = T::constant(3.020398722901701);
+        qp.h[5][7] = T::constant(3.020398722901701);
+        qp.h[7][6] = T::constant(3.201340956955231);
+        qp.h[6][7] = T::constant(3.201340956955231);
+        qp.h[7][7] = T::constant(22.881137862663106);
         for j in 1..4usize {
             let r = 0usize + (j - 1) * 2usize + 0usize;
             qp.a[r][j * 2usize + 0usize] = <T as ::mpc_runtime::Real>::ONE;
@@ -618,9 +486,9 @@ for RateLimitedKernels<T> {
             finite_model = finite_model & finite(&next) & finite(&obs)
                 & finite(&obs_jac);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             self.xbar[k + 1] = next;
@@ -629,17 +497,13 @@ for RateLimitedKernels<T> {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+            cost += T::constant(0.01) * e * e + T::constant(0.1) * d * d;
         }
         for j in 0..4usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+            cost += T::constant(0.01) * e * e + T::constant(0.1) * d * d;
         }
         if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -656,564 +520,191 @@ for RateLimitedKernels<T> {
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         {
-            let c0: T = moves[0usize][0usize];
-            let c1: T = moves[0usize][1usize];
-            let c2: T = moves[1usize][0usize];
-            let c3: T = moves[1usize][1usize];
-            let c4: T = moves[2usize][0usize];
-            let c5: T = moves[2usize][1usize];
-            let c6: T = moves[3usize][0usize];
-            let c7: T = moves[3usize][1usize];
-            let c8: T = uref[0usize];
-            let c9: T = uref[1usize];
-            let c10: T = uprev[0usize];
-            let c11: T = uprev[1usize];
-            let c15: T = c8 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
-            let c17: T = c10 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c18: T = c15 + c17;
-            let c19: T = c9 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
-            let c20: T = c11 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c21: T = c19 + c20;
-            let c23: T = c0
-                * <T as ::mpc_runtime::Scalar>::constant(0.42000000000000004);
-            let c24: T = c18 + c23;
-            let c25: T = c2 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c26: T = c24 + c25;
-            let c27: T = c1
-                * <T as ::mpc_runtime::Scalar>::constant(0.42000000000000004);
-            let c28: T = c21 + c27;
-            let c29: T = c3 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c30: T = c28 + c29;
-            let c31: T = c0 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c32: T = c15 + c31;
-            let c33: T = c2
-                * <T as ::mpc_runtime::Scalar>::constant(0.42000000000000004);
-            let c34: T = c32 + c33;
-            let c35: T = c4 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c36: T = c34 + c35;
-            let c37: T = c1 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c38: T = c19 + c37;
-            let c39: T = c3
-                * <T as ::mpc_runtime::Scalar>::constant(0.42000000000000004);
-            let c40: T = c38 + c39;
-            let c41: T = c5 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c42: T = c40 + c41;
-            let c43: T = c15 + c25;
-            let c44: T = c4
-                * <T as ::mpc_runtime::Scalar>::constant(0.42000000000000004);
-            let c45: T = c43 + c44;
-            let c46: T = c6 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c47: T = c45 + c46;
-            let c48: T = c19 + c29;
-            let c49: T = c5
-                * <T as ::mpc_runtime::Scalar>::constant(0.42000000000000004);
-            let c50: T = c48 + c49;
-            let c51: T = c7 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c52: T = c50 + c51;
-            let c53: T = c15 + c35;
-            let c54: T = c6 * <T as ::mpc_runtime::Scalar>::constant(0.22);
-            let c55: T = c53 + c54;
-            let c56: T = c19 + c41;
-            let c57: T = c7 * <T as ::mpc_runtime::Scalar>::constant(0.22);
-            let c58: T = c56 + c57;
-            let c65: T = self.obs[0usize][0usize];
-            let c66: T = self.obs[0usize][1usize];
-            let c67: T = reference.track[0usize][0usize];
-            let c68: T = reference.track[0usize][1usize];
-            let c73: T = c65 - c67;
-            let c75: T = c26 + c73;
-            let c77: T = c66 - c68;
-            let c78: T = c30 + c77;
-            let c79: T = self.obs[1usize][0usize];
-            let c80: T = self.obs[1usize][1usize];
-            let c81: T = reference.track[1usize][0usize];
-            let c82: T = reference.track[1usize][1usize];
-            let c99: T = c79 - c81;
-            let c100: T = <T as ::mpc_runtime::Scalar>::constant(0.95) * c99;
-            let c101: T = c75 + c100;
-            let c104: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                * c99;
-            let c105: T = c78 + c104;
-            let c109: T = c36 + c99;
-            let c111: T = c80 - c82;
-            let c112: T = <T as ::mpc_runtime::Scalar>::constant(0.03) * c111;
-            let c113: T = c101 + c112;
-            let c116: T = <T as ::mpc_runtime::Scalar>::constant(0.96) * c111;
-            let c117: T = c105 + c116;
-            let c122: T = c42 + c111;
-            let c124: T = self.obs[2usize][0usize];
-            let c125: T = self.obs[2usize][1usize];
-            let c126: T = reference.track[2usize][0usize];
-            let c127: T = reference.track[2usize][1usize];
-            let c155: T = c124 - c126;
-            let c157: T = c155 * <T as ::mpc_runtime::Scalar>::constant(0.9031);
-            let c158: T = c113 + c157;
-            let c162: T = c155
-                * <T as ::mpc_runtime::Scalar>::constant(0.03820000000000001);
-            let c163: T = c117 + c162;
-            let c168: T = <T as ::mpc_runtime::Scalar>::constant(0.95) * c155;
-            let c169: T = c109 + c168;
-            let c174: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                * c155;
-            let c175: T = c122 + c174;
-            let c180: T = c47 + c155;
-            let c181: T = c125 - c127;
-            let c183: T = c181 * <T as ::mpc_runtime::Scalar>::constant(0.0573);
-            let c184: T = c158 + c183;
-            let c188: T = c181
-                * <T as ::mpc_runtime::Scalar>::constant(0.9221999999999999);
-            let c189: T = c163 + c188;
-            let c194: T = <T as ::mpc_runtime::Scalar>::constant(0.03) * c181;
-            let c195: T = c169 + c194;
-            let c200: T = <T as ::mpc_runtime::Scalar>::constant(0.96) * c181;
-            let c201: T = c175 + c200;
-            let c206: T = c52 + c181;
-            let c207: T = self.obs[3usize][0usize];
-            let c208: T = self.obs[3usize][1usize];
-            let c209: T = reference.track[3usize][0usize];
-            let c210: T = reference.track[3usize][1usize];
-            let c246: T = c207 - c209;
-            let c248: T = c246 * <T as ::mpc_runtime::Scalar>::constant(0.859091);
-            let c249: T = c184 + c248;
-            let c253: T = c246
-                * <T as ::mpc_runtime::Scalar>::constant(0.05473400000000002);
-            let c254: T = c189 + c253;
-            let c259: T = <T as ::mpc_runtime::Scalar>::constant(0.9031) * c246;
-            let c260: T = c195 + c259;
-            let c265: T = <T as ::mpc_runtime::Scalar>::constant(0.03820000000000001)
-                * c246;
-            let c266: T = c201 + c265;
-            let c271: T = <T as ::mpc_runtime::Scalar>::constant(0.95) * c246;
-            let c272: T = c180 + c271;
-            let c277: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                * c246;
-            let c278: T = c206 + c277;
-            let c283: T = c55 + c246;
-            let c285: T = c208 - c210;
-            let c287: T = c285 * <T as ::mpc_runtime::Scalar>::constant(0.082101);
-            let c288: T = c249 + c287;
-            let c292: T = c285 * <T as ::mpc_runtime::Scalar>::constant(0.886458);
-            let c293: T = c254 + c292;
-            let c298: T = <T as ::mpc_runtime::Scalar>::constant(0.0573) * c285;
-            let c299: T = c260 + c298;
-            let c304: T = <T as ::mpc_runtime::Scalar>::constant(0.9221999999999999)
-                * c285;
-            let c305: T = c266 + c304;
-            let c310: T = <T as ::mpc_runtime::Scalar>::constant(0.03) * c285;
-            let c311: T = c272 + c310;
-            let c316: T = <T as ::mpc_runtime::Scalar>::constant(0.96) * c285;
-            let c317: T = c278 + c316;
-            let c322: T = c58 + c285;
-            let c323: T = self.obs[4usize][0usize];
-            let c324: T = self.obs[4usize][1usize];
-            let c325: T = reference.track[4usize][0usize];
-            let c326: T = reference.track[4usize][1usize];
-            let c368: T = c323 - c325;
-            let c370: T = c368 * <T as ::mpc_runtime::Scalar>::constant(0.81777847);
-            let c371: T = c288 + c370;
-            let c375: T = c368
-                * <T as ::mpc_runtime::Scalar>::constant(0.06972646000000002);
-            let c376: T = c293 + c375;
-            let c381: T = <T as ::mpc_runtime::Scalar>::constant(0.859091) * c368;
-            let c382: T = c299 + c381;
-            let c387: T = <T as ::mpc_runtime::Scalar>::constant(0.05473400000000002)
-                * c368;
-            let c388: T = c305 + c387;
-            let c393: T = <T as ::mpc_runtime::Scalar>::constant(0.9031) * c368;
-            let c394: T = c311 + c393;
-            let c399: T = <T as ::mpc_runtime::Scalar>::constant(0.03820000000000001)
-                * c368;
-            let c400: T = c317 + c399;
-            let c406: T = c368
-                * <T as ::mpc_runtime::Scalar>::constant(1.9500000000000002);
-            let c407: T = c283 + c406;
-            let c422: T = <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004)
-                * c368;
-            let c423: T = c322 + c422;
-            let c430: T = c324 - c326;
-            let c432: T = c430
-                * <T as ::mpc_runtime::Scalar>::constant(0.10458968999999999);
-            let c433: T = c371 + c432;
-            let c437: T = c430 * <T as ::mpc_runtime::Scalar>::constant(0.8526417);
-            let c438: T = c376 + c437;
-            let c443: T = <T as ::mpc_runtime::Scalar>::constant(0.082101) * c430;
-            let c444: T = c382 + c443;
-            let c449: T = <T as ::mpc_runtime::Scalar>::constant(0.886458) * c430;
-            let c450: T = c388 + c449;
-            let c455: T = <T as ::mpc_runtime::Scalar>::constant(0.0573) * c430;
-            let c456: T = c394 + c455;
-            let c461: T = <T as ::mpc_runtime::Scalar>::constant(0.9221999999999999)
-                * c430;
-            let c462: T = c400 + c461;
-            let c467: T = <T as ::mpc_runtime::Scalar>::constant(0.03) * c430;
-            let c468: T = c407 + c467;
-            let c479: T = c430 * <T as ::mpc_runtime::Scalar>::constant(1.96);
-            let c480: T = c423 + c479;
-            let c497: T = self.obs[5usize][0usize];
-            let c498: T = self.obs[5usize][1usize];
-            let c499: T = reference.track[5usize][0usize];
-            let c500: T = reference.track[5usize][1usize];
-            let c555: T = c497 - c499;
-            let c557: T = c555 * <T as ::mpc_runtime::Scalar>::constant(0.7789813403);
-            let c558: T = c433 + c557;
-            let c562: T = c555
-                * <T as ::mpc_runtime::Scalar>::constant(0.08329297100000001);
-            let c563: T = c438 + c562;
-            let c568: T = <T as ::mpc_runtime::Scalar>::constant(0.81777847) * c555;
-            let c569: T = c444 + c568;
-            let c574: T = <T as ::mpc_runtime::Scalar>::constant(0.06972646000000002)
-                * c555;
-            let c575: T = c450 + c574;
-            let c580: T = <T as ::mpc_runtime::Scalar>::constant(0.859091) * c555;
-            let c581: T = c456 + c580;
-            let c586: T = <T as ::mpc_runtime::Scalar>::constant(0.05473400000000002)
-                * c555;
-            let c587: T = c462 + c586;
-            let c593: T = c555 * <T as ::mpc_runtime::Scalar>::constant(2.8531);
-            let c594: T = c468 + c593;
-            let c610: T = c555
-                * <T as ::mpc_runtime::Scalar>::constant(0.058200000000000016);
-            let c611: T = c480 + c610;
-            let c628: T = c498 - c500;
-            let c630: T = c628
-                * <T as ::mpc_runtime::Scalar>::constant(0.12493945649999998);
-            let c631: T = c558 + c630;
-            let c635: T = c628
-                * <T as ::mpc_runtime::Scalar>::constant(0.8206278257999999);
-            let c636: T = c563 + c635;
-            let c641: T = <T as ::mpc_runtime::Scalar>::constant(0.10458968999999999)
-                * c628;
-            let c642: T = c569 + c641;
-            let c647: T = <T as ::mpc_runtime::Scalar>::constant(0.8526417) * c628;
-            let c648: T = c575 + c647;
-            let c653: T = <T as ::mpc_runtime::Scalar>::constant(0.082101) * c628;
-            let c654: T = c581 + c653;
-            let c659: T = <T as ::mpc_runtime::Scalar>::constant(0.886458) * c628;
-            let c660: T = c587 + c659;
-            let c666: T = c628 * <T as ::mpc_runtime::Scalar>::constant(0.0873);
-            let c667: T = c594 + c666;
-            let c683: T = c628 * <T as ::mpc_runtime::Scalar>::constant(2.8822);
-            let c684: T = c611 + c683;
-            let c701: T = self.obs[6usize][0usize];
-            let c702: T = self.obs[6usize][1usize];
-            let c703: T = reference.track[6usize][0usize];
-            let c704: T = reference.track[6usize][1usize];
-            let c761: T = c701 - c703;
-            let c763: T = c761 * <T as ::mpc_runtime::Scalar>::constant(0.742531062415);
-            let c764: T = c631 + c763;
-            let c768: T = c761
-                * <T as ::mpc_runtime::Scalar>::constant(0.09554087896600003);
-            let c769: T = c636 + c768;
-            let c774: T = <T as ::mpc_runtime::Scalar>::constant(0.7789813403) * c761;
-            let c775: T = c642 + c774;
-            let c780: T = <T as ::mpc_runtime::Scalar>::constant(0.08329297100000001)
-                * c761;
-            let c781: T = c648 + c780;
-            let c786: T = <T as ::mpc_runtime::Scalar>::constant(0.81777847) * c761;
-            let c787: T = c654 + c786;
-            let c792: T = <T as ::mpc_runtime::Scalar>::constant(0.06972646000000002)
-                * c761;
-            let c793: T = c660 + c792;
-            let c799: T = c761
-                * <T as ::mpc_runtime::Scalar>::constant(3.7121910000000002);
-            let c800: T = c667 + c799;
-            let c816: T = c761
-                * <T as ::mpc_runtime::Scalar>::constant(0.11293400000000002);
-            let c817: T = c684 + c816;
-            let c834: T = c702 - c704;
-            let c836: T = c834
-                * <T as ::mpc_runtime::Scalar>::constant(0.14331131844899997);
-            let c837: T = c764 + c836;
-            let c841: T = c834
-                * <T as ::mpc_runtime::Scalar>::constant(0.7903015018979999);
-            let c842: T = c769 + c841;
-            let c847: T = <T as ::mpc_runtime::Scalar>::constant(0.12493945649999998)
-                * c834;
-            let c848: T = c775 + c847;
-            let c853: T = <T as ::mpc_runtime::Scalar>::constant(0.8206278257999999)
-                * c834;
-            let c854: T = c781 + c853;
-            let c859: T = <T as ::mpc_runtime::Scalar>::constant(0.10458968999999999)
-                * c834;
-            let c860: T = c787 + c859;
-            let c865: T = <T as ::mpc_runtime::Scalar>::constant(0.8526417) * c834;
-            let c866: T = c793 + c865;
-            let c872: T = c834 * <T as ::mpc_runtime::Scalar>::constant(0.169401);
-            let c873: T = c800 + c872;
-            let c889: T = c834
-                * <T as ::mpc_runtime::Scalar>::constant(3.7686580000000003);
-            let c890: T = c817 + c889;
-            let c907: T = self.obs[7usize][0usize];
-            let c908: T = self.obs[7usize][1usize];
-            let c909: T = reference.track[7usize][0usize];
-            let c910: T = reference.track[7usize][1usize];
-            let c969: T = c907 - c909;
-            let c971: T = c969
-                * <T as ::mpc_runtime::Scalar>::constant(0.7082707356632301);
-            let c972: T = c837 + c971;
-            let c976: T = c969
-                * <T as ::mpc_runtime::Scalar>::constant(0.10656986505566);
-            let c977: T = c842 + c976;
-            let c982: T = <T as ::mpc_runtime::Scalar>::constant(0.742531062415) * c969;
-            let c983: T = c848 + c982;
-            let c988: T = <T as ::mpc_runtime::Scalar>::constant(0.09554087896600003)
-                * c969;
-            let c989: T = c854 + c988;
-            let c994: T = <T as ::mpc_runtime::Scalar>::constant(0.7789813403) * c969;
-            let c995: T = c860 + c994;
-            let c1000: T = <T as ::mpc_runtime::Scalar>::constant(0.08329297100000001)
-                * c969;
-            let c1001: T = c866 + c1000;
-            let c1007: T = c969 * <T as ::mpc_runtime::Scalar>::constant(4.52996947);
-            let c1008: T = c873 + c1007;
-            let c1024: T = c969
-                * <T as ::mpc_runtime::Scalar>::constant(0.18266046000000005);
-            let c1025: T = c890 + c1024;
-            let c1042: T = c908 - c910;
-            let c1044: T = c1042
-                * <T as ::mpc_runtime::Scalar>::constant(0.15985479758348994);
-            let c1045: T = c972 + c1044;
-            let c1049: T = c1042
-                * <T as ::mpc_runtime::Scalar>::constant(0.76155566819106);
-            let c1050: T = c977 + c1049;
-            let c1055: T = <T as ::mpc_runtime::Scalar>::constant(0.14331131844899997)
-                * c1042;
-            let c1056: T = c983 + c1055;
-            let c1061: T = <T as ::mpc_runtime::Scalar>::constant(0.7903015018979999)
-                * c1042;
-            let c1062: T = c989 + c1061;
-            let c1067: T = <T as ::mpc_runtime::Scalar>::constant(0.12493945649999998)
-                * c1042;
-            let c1068: T = c995 + c1067;
-            let c1073: T = <T as ::mpc_runtime::Scalar>::constant(0.8206278257999999)
-                * c1042;
-            let c1074: T = c1001 + c1073;
-            let c1080: T = c1042 * <T as ::mpc_runtime::Scalar>::constant(0.27399069);
-            let c1081: T = c1008 + c1080;
-            let c1097: T = c1042 * <T as ::mpc_runtime::Scalar>::constant(4.6212997);
-            let c1098: T = c1025 + c1097;
-            let c1115: T = self.obs[8usize][0usize];
-            let c1116: T = self.obs[8usize][1usize];
-            let c1117: T = reference.track[8usize][0usize];
-            let c1118: T = reference.track[8usize][1usize];
-            let c1175: T = c1115 - c1117;
-            let c1177: T = c1175
-                * <T as ::mpc_runtime::Scalar>::constant(0.6760542948317384);
-            let c1178: T = c1045 + c1177;
-            let c1182: T = c1175
-                * <T as ::mpc_runtime::Scalar>::constant(0.1164724851666982);
-            let c1183: T = c1050 + c1182;
-            let c1188: T = <T as ::mpc_runtime::Scalar>::constant(0.7082707356632301)
-                * c1175;
-            let c1189: T = c1056 + c1188;
-            let c1194: T = <T as ::mpc_runtime::Scalar>::constant(0.10656986505566)
-                * c1175;
-            let c1195: T = c1062 + c1194;
-            let c1200: T = <T as ::mpc_runtime::Scalar>::constant(0.742531062415)
-                * c1175;
-            let c1201: T = c1068 + c1200;
-            let c1206: T = <T as ::mpc_runtime::Scalar>::constant(0.09554087896600003)
-                * c1175;
-            let c1207: T = c1074 + c1206;
-            let c1213: T = c1175
-                * <T as ::mpc_runtime::Scalar>::constant(5.308950810300001);
-            let c1214: T = c1081 + c1213;
-            let c1230: T = c1175
-                * <T as ::mpc_runtime::Scalar>::constant(0.2659534310000001);
-            let c1231: T = c1098 + c1230;
-            let c1248: T = c1116 - c1118;
-            let c1250: T = c1248
-                * <T as ::mpc_runtime::Scalar>::constant(0.17470872775004725);
-            let c1251: T = c1178 + c1250;
-            let c1255: T = c1248
-                * <T as ::mpc_runtime::Scalar>::constant(0.7342905374150874);
-            let c1256: T = c1183 + c1255;
-            let c1261: T = <T as ::mpc_runtime::Scalar>::constant(0.15985479758348994)
-                * c1248;
-            let c1262: T = c1189 + c1261;
-            let c1267: T = <T as ::mpc_runtime::Scalar>::constant(0.76155566819106)
-                * c1248;
-            let c1268: T = c1195 + c1267;
-            let c1273: T = <T as ::mpc_runtime::Scalar>::constant(0.14331131844899997)
-                * c1248;
-            let c1274: T = c1201 + c1273;
-            let c1279: T = <T as ::mpc_runtime::Scalar>::constant(0.7903015018979999)
-                * c1248;
-            let c1280: T = c1207 + c1279;
-            let c1286: T = c1248 * <T as ::mpc_runtime::Scalar>::constant(0.3989301465);
-            let c1287: T = c1214 + c1286;
-            let c1303: T = c1248 * <T as ::mpc_runtime::Scalar>::constant(5.4419275258);
-            let c1304: T = c1231 + c1303;
-            let c1321: T = self.obs[9usize][0usize];
-            let c1322: T = self.obs[9usize][1usize];
-            let c1323: T = reference.track[9usize][0usize];
-            let c1324: T = reference.track[9usize][1usize];
-            let c1382: T = c1321 - c1323;
-            let c1384: T = c1382
-                * <T as ::mpc_runtime::Scalar>::constant(0.6457457546451526);
-            let c1385: T = c1251 + c1384;
-            let c1389: T = c1382
-                * <T as ::mpc_runtime::Scalar>::constant(0.12533467165666504);
-            let c1390: T = c1256 + c1389;
-            let c1395: T = <T as ::mpc_runtime::Scalar>::constant(0.6760542948317384)
-                * c1382;
-            let c1396: T = c1262 + c1395;
-            let c1401: T = <T as ::mpc_runtime::Scalar>::constant(0.1164724851666982)
-                * c1382;
-            let c1402: T = c1268 + c1401;
-            let c1407: T = <T as ::mpc_runtime::Scalar>::constant(0.7082707356632301)
-                * c1382;
-            let c1408: T = c1274 + c1407;
-            let c1413: T = <T as ::mpc_runtime::Scalar>::constant(0.10656986505566)
-                * c1382;
-            let c1414: T = c1280 + c1413;
-            let c1420: T = c1382
-                * <T as ::mpc_runtime::Scalar>::constant(6.051481872715);
-            let c1421: T = c1287 + c1420;
-            let c1437: T = c1382
-                * <T as ::mpc_runtime::Scalar>::constant(0.36149430996600007);
-            let c1438: T = c1304 + c1437;
-            let c1455: T = c1322 - c1324;
-            let c1457: T = c1455
-                * <T as ::mpc_runtime::Scalar>::constant(0.1880020074849975);
-            let c1458: T = c1385 + c1457;
-            let c1462: T = c1455
-                * <T as ::mpc_runtime::Scalar>::constant(0.7084130904734849);
-            let c1463: T = c1390 + c1462;
-            let c1468: T = <T as ::mpc_runtime::Scalar>::constant(0.17470872775004725)
-                * c1455;
-            let c1469: T = c1396 + c1468;
-            let c1474: T = <T as ::mpc_runtime::Scalar>::constant(0.7342905374150874)
-                * c1455;
-            let c1475: T = c1402 + c1474;
-            let c1480: T = <T as ::mpc_runtime::Scalar>::constant(0.15985479758348994)
-                * c1455;
-            let c1481: T = c1408 + c1480;
-            let c1486: T = <T as ::mpc_runtime::Scalar>::constant(0.76155566819106)
-                * c1455;
-            let c1487: T = c1414 + c1486;
-            let c1493: T = c1455
-                * <T as ::mpc_runtime::Scalar>::constant(0.542241464949);
-            let c1494: T = c1421 + c1493;
-            let c1510: T = c1455
-                * <T as ::mpc_runtime::Scalar>::constant(6.232229027698);
-            let c1511: T = c1438 + c1510;
-            let c1528: T = self.obs[10usize][0usize];
-            let c1529: T = self.obs[10usize][1usize];
-            let c1530: T = reference.track[10usize][0usize];
-            let c1531: T = reference.track[10usize][1usize];
-            let c1589: T = c1528 - c1530;
-            let c1591: T = c1589
-                * <T as ::mpc_runtime::Scalar>::constant(0.6172185070625948);
-            let c1592: T = c1458 + c1591;
-            let c1596: T = c1589
-                * <T as ::mpc_runtime::Scalar>::constant(0.1332361998833015);
-            let c1597: T = c1463 + c1596;
-            let c1602: T = <T as ::mpc_runtime::Scalar>::constant(0.6457457546451526)
-                * c1589;
-            let c1603: T = c1469 + c1602;
-            let c1608: T = <T as ::mpc_runtime::Scalar>::constant(0.12533467165666504)
-                * c1589;
-            let c1609: T = c1475 + c1608;
-            let c1614: T = <T as ::mpc_runtime::Scalar>::constant(0.6760542948317384)
-                * c1589;
-            let c1615: T = c1481 + c1614;
-            let c1620: T = <T as ::mpc_runtime::Scalar>::constant(0.1164724851666982)
-                * c1589;
-            let c1621: T = c1487 + c1620;
-            let c1627: T = c1589
-                * <T as ::mpc_runtime::Scalar>::constant(6.75975260837823);
-            let c1628: T = c1494 + c1627;
-            let c1644: T = c1589
-                * <T as ::mpc_runtime::Scalar>::constant(0.4680641750216601);
-            let c1645: T = c1511 + c1644;
-            let c1662: T = c1529 - c1531;
-            let c1664: T = c1662
-                * <T as ::mpc_runtime::Scalar>::constant(0.1998542998249522);
-            let c1665: T = c1592 + c1664;
-            let c1669: T = c1662
-                * <T as ::mpc_runtime::Scalar>::constant(0.6838366070042455);
-            let c1670: T = c1597 + c1669;
-            let c1675: T = <T as ::mpc_runtime::Scalar>::constant(0.1880020074849975)
-                * c1662;
-            let c1676: T = c1603 + c1675;
-            let c1681: T = <T as ::mpc_runtime::Scalar>::constant(0.7084130904734849)
-                * c1662;
-            let c1682: T = c1609 + c1681;
-            let c1687: T = <T as ::mpc_runtime::Scalar>::constant(0.17470872775004725)
-                * c1662;
-            let c1688: T = c1615 + c1687;
-            let c1693: T = <T as ::mpc_runtime::Scalar>::constant(0.7342905374150874)
-                * c1662;
-            let c1694: T = c1621 + c1693;
-            let c1700: T = c1662
-                * <T as ::mpc_runtime::Scalar>::constant(0.70209626253249);
-            let c1701: T = c1628 + c1700;
-            let c1717: T = c1662
-                * <T as ::mpc_runtime::Scalar>::constant(6.993784695889059);
-            let c1718: T = c1645 + c1717;
-            let c1735: T = self.obs[11usize][0usize];
-            let c1736: T = self.obs[11usize][1usize];
-            let c1737: T = reference.track[11usize][0usize];
-            let c1738: T = reference.track[11usize][1usize];
-            let c1796: T = c1735 - c1737;
-            let c1798: T = c1796
-                * <T as ::mpc_runtime::Scalar>::constant(0.5903546677059641);
-            let c1799: T = c1665 + c1798;
-            let c1803: T = c1796
-                * <T as ::mpc_runtime::Scalar>::constant(0.14025112202922133);
-            let c1804: T = c1670 + c1803;
-            let c1809: T = <T as ::mpc_runtime::Scalar>::constant(0.6172185070625948)
-                * c1796;
-            let c1810: T = c1676 + c1809;
-            let c1815: T = <T as ::mpc_runtime::Scalar>::constant(0.1332361998833015)
-                * c1796;
-            let c1816: T = c1682 + c1815;
-            let c1821: T = <T as ::mpc_runtime::Scalar>::constant(0.6457457546451526)
-                * c1796;
-            let c1822: T = c1688 + c1821;
-            let c1827: T = <T as ::mpc_runtime::Scalar>::constant(0.12533467165666504)
-                * c1796;
-            let c1828: T = c1694 + c1827;
-            let c1834: T = c1796
-                * <T as ::mpc_runtime::Scalar>::constant(7.435806903209967);
-            let c1835: T = c1701 + c1834;
-            let c1851: T = c1796
-                * <T as ::mpc_runtime::Scalar>::constant(0.5845366601883583);
-            let c1852: T = c1718 + c1851;
-            let c1869: T = c1736 - c1738;
-            let c1871: T = c1869
-                * <T as ::mpc_runtime::Scalar>::constant(0.21037668304383195);
-            let c1872: T = c1799 + c1871;
-            let c1876: T = c1869
-                * <T as ::mpc_runtime::Scalar>::constant(0.6604802287205747);
-            let c1877: T = c1804 + c1876;
-            let c1882: T = <T as ::mpc_runtime::Scalar>::constant(0.1998542998249522)
-                * c1869;
-            let c1883: T = c1810 + c1882;
-            let c1888: T = <T as ::mpc_runtime::Scalar>::constant(0.6838366070042455)
-                * c1869;
-            let c1889: T = c1816 + c1888;
-            let c1894: T = <T as ::mpc_runtime::Scalar>::constant(0.1880020074849975)
-                * c1869;
-            let c1895: T = c1822 + c1894;
-            let c1900: T = <T as ::mpc_runtime::Scalar>::constant(0.7084130904734849)
-                * c1869;
-            let c1901: T = c1828 + c1900;
-            let c1907: T = c1869
-                * <T as ::mpc_runtime::Scalar>::constant(0.8768049902825372);
-            let c1908: T = c1835 + c1907;
-            let c1924: T = c1869
-                * <T as ::mpc_runtime::Scalar>::constant(7.728075233304146);
-            let c1925: T = c1852 + c1924;
-            qp.g[0usize] = c1872;
-            qp.g[1usize] = c1877;
-            qp.g[2usize] = c1883;
-            qp.g[3usize] = c1889;
-            qp.g[4usize] = c1895;
-            qp.g[5usize] = c1901;
-            qp.g[6usize] = c1908;
-            qp.g[7usize] = c1925;
+            let c0: T = moves[0][0];
+            let c1: T = moves[0][1];
+            let c2: T = moves[1][0];
+            let c3: T = moves[1][1];
+            let c4: T = moves[2][0];
+            let c5: T = moves[2][1];
+            let c6: T = moves[3][0];
+            let c7: T = moves[3][1];
+            let c15: T = uref[0] * T::constant(-0.02);
+            let c19: T = uref[1] * T::constant(-0.02);
+            let c25: T = c2 * T::constant(-0.2);
+            let c29: T = c3 * T::constant(-0.2);
+            let c35: T = c4 * T::constant(-0.2);
+            let c41: T = c5 * T::constant(-0.2);
+            let c99: T = self.obs[1][0] - reference.track[1][0];
+            let c111: T = self.obs[1][1] - reference.track[1][1];
+            let c155: T = self.obs[2][0] - reference.track[2][0];
+            let c181: T = self.obs[2][1] - reference.track[2][1];
+            let c246: T = self.obs[3][0] - reference.track[3][0];
+            let c285: T = self.obs[3][1] - reference.track[3][1];
+            let c368: T = self.obs[4][0] - reference.track[4][0];
+            let c430: T = self.obs[4][1] - reference.track[4][1];
+            let c555: T = self.obs[5][0] - reference.track[5][0];
+            let c628: T = self.obs[5][1] - reference.track[5][1];
+            let c761: T = self.obs[6][0] - reference.track[6][0];
+            let c834: T = self.obs[6][1] - reference.track[6][1];
+            let c969: T = self.obs[7][0] - reference.track[7][0];
+            let c1042: T = self.obs[7][1] - reference.track[7][1];
+            let c1175: T = self.obs[8][0] - reference.track[8][0];
+            let c1248: T = self.obs[8][1] - reference.track[8][1];
+            let c1382: T = self.obs[9][0] - reference.track[9][0];
+            let c1455: T = self.obs[9][1] - reference.track[9][1];
+            let c1589: T = self.obs[10][0] - reference.track[10][0];
+            let c1662: T = self.obs[10][1] - reference.track[10][1];
+            let c1796: T = self.obs[11][0] - reference.track[11][0];
+            let c1869: T = self.obs[11][1] - reference.track[11][1];
+            let c1872: T = c15 + uprev[0] * T::constant(-0.2)
+                + c0 * T::constant(0.42000000000000004) + c25
+                + (self.obs[0][0] - reference.track[0][0]) + T::constant(0.95) * c99
+                + T::constant(0.03) * c111 + c155 * T::constant(0.9031)
+                + c181 * T::constant(0.0573) + c246 * T::constant(0.859091)
+                + c285 * T::constant(0.082101) + c368 * T::constant(0.81777847)
+                + c430 * T::constant(0.10458968999999999)
+                + c555 * T::constant(0.7789813403)
+                + c628 * T::constant(0.12493945649999998)
+                + c761 * T::constant(0.742531062415)
+                + c834 * T::constant(0.14331131844899997)
+                + c969 * T::constant(0.7082707356632301)
+                + c1042 * T::constant(0.15985479758348994)
+                + c1175 * T::constant(0.6760542948317384)
+                + c1248 * T::constant(0.17470872775004725)
+                + c1382 * T::constant(0.6457457546451526)
+                + c1455 * T::constant(0.1880020074849975)
+                + c1589 * T::constant(0.6172185070625948)
+                + c1662 * T::constant(0.1998542998249522)
+                + c1796 * T::constant(0.5903546677059641)
+                + c1869 * T::constant(0.21037668304383195);
+            let c1877: T = c19 + uprev[1] * T::constant(-0.2)
+                + c1 * T::constant(0.42000000000000004) + c29
+                + (self.obs[0][1] - reference.track[0][1])
+                + T::constant(0.020000000000000004) * c99 + T::constant(0.96) * c111
+                + c155 * T::constant(0.03820000000000001)
+                + c181 * T::constant(0.9221999999999999)
+                + c246 * T::constant(0.05473400000000002) + c285 * T::constant(0.886458)
+                + c368 * T::constant(0.06972646000000002) + c430 * T::constant(0.8526417)
+                + c555 * T::constant(0.08329297100000001)
+                + c628 * T::constant(0.8206278257999999)
+                + c761 * T::constant(0.09554087896600003)
+                + c834 * T::constant(0.7903015018979999)
+                + c969 * T::constant(0.10656986505566)
+                + c1042 * T::constant(0.76155566819106)
+                + c1175 * T::constant(0.1164724851666982)
+                + c1248 * T::constant(0.7342905374150874)
+                + c1382 * T::constant(0.12533467165666504)
+                + c1455 * T::constant(0.7084130904734849)
+                + c1589 * T::constant(0.1332361998833015)
+                + c1662 * T::constant(0.6838366070042455)
+                + c1796 * T::constant(0.14025112202922133)
+                + c1869 * T::constant(0.6604802287205747);
+            let c1883: T = c15 + c0 * T::constant(-0.2)
+                + c2 * T::constant(0.42000000000000004) + c35 + c99
+                + T::constant(0.95) * c155 + T::constant(0.03) * c181
+                + T::constant(0.9031) * c246 + T::constant(0.0573) * c285
+                + T::constant(0.859091) * c368 + T::constant(0.082101) * c430
+                + T::constant(0.81777847) * c555
+                + T::constant(0.10458968999999999) * c628
+                + T::constant(0.7789813403) * c761
+                + T::constant(0.12493945649999998) * c834
+                + T::constant(0.742531062415) * c969
+                + T::constant(0.14331131844899997) * c1042
+                + T::constant(0.7082707356632301) * c1175
+                + T::constant(0.15985479758348994) * c1248
+                + T::constant(0.6760542948317384) * c1382
+                + T::constant(0.17470872775004725) * c1455
+                + T::constant(0.6457457546451526) * c1589
+                + T::constant(0.1880020074849975) * c1662
+                + T::constant(0.6172185070625948) * c1796
+                + T::constant(0.1998542998249522) * c1869;
+            let c1889: T = c19 + c1 * T::constant(-0.2)
+                + c3 * T::constant(0.42000000000000004) + c41 + c111
+                + T::constant(0.020000000000000004) * c155 + T::constant(0.96) * c181
+                + T::constant(0.03820000000000001) * c246
+                + T::constant(0.9221999999999999) * c285
+                + T::constant(0.05473400000000002) * c368 + T::constant(0.886458) * c430
+                + T::constant(0.06972646000000002) * c555 + T::constant(0.8526417) * c628
+                + T::constant(0.08329297100000001) * c761
+                + T::constant(0.8206278257999999) * c834
+                + T::constant(0.09554087896600003) * c969
+                + T::constant(0.7903015018979999) * c1042
+                + T::constant(0.10656986505566) * c1175
+                + T::constant(0.76155566819106) * c1248
+                + T::constant(0.1164724851666982) * c1382
+                + T::constant(0.7342905374150874) * c1455
+                + T::constant(0.12533467165666504) * c1589
+                + T::constant(0.7084130904734849) * c1662
+                + T::constant(0.1332361998833015) * c1796
+                + T::constant(0.6838366070042455) * c1869;
+            let c1895: T = c15 + c25 + c4 * T::constant(0.42000000000000004)
+                + c6 * T::constant(-0.2) + c155 + T::constant(0.95) * c246
+                + T::constant(0.03) * c285 + T::constant(0.9031) * c368
+                + T::constant(0.0573) * c430 + T::constant(0.859091) * c555
+                + T::constant(0.082101) * c628 + T::constant(0.81777847) * c761
+                + T::constant(0.10458968999999999) * c834
+                + T::constant(0.7789813403) * c969
+                + T::constant(0.12493945649999998) * c1042
+                + T::constant(0.742531062415) * c1175
+                + T::constant(0.14331131844899997) * c1248
+                + T::constant(0.7082707356632301) * c1382
+                + T::constant(0.15985479758348994) * c1455
+                + T::constant(0.6760542948317384) * c1589
+                + T::constant(0.17470872775004725) * c1662
+                + T::constant(0.6457457546451526) * c1796
+                + T::constant(0.1880020074849975) * c1869;
+            let c1901: T = c19 + c29 + c5 * T::constant(0.42000000000000004)
+                + c7 * T::constant(-0.2) + c181
+                + T::constant(0.020000000000000004) * c246 + T::constant(0.96) * c285
+                + T::constant(0.03820000000000001) * c368
+                + T::constant(0.9221999999999999) * c430
+                + T::constant(0.05473400000000002) * c555 + T::constant(0.886458) * c628
+                + T::constant(0.06972646000000002) * c761 + T::constant(0.8526417) * c834
+                + T::constant(0.08329297100000001) * c969
+                + T::constant(0.8206278257999999) * c1042
+                + T::constant(0.09554087896600003) * c1175
+                + T::constant(0.7903015018979999) * c1248
+                + T::constant(0.10656986505566) * c1382
+                + T::constant(0.76155566819106) * c1455
+                + T::constant(0.1164724851666982) * c1589
+                + T::constant(0.7342905374150874) * c1662
+                + T::constant(0.12533467165666504) * c1796
+                + T::constant(0.7084130904734849) * c1869;
+            let c1908: T = c15 + c35 + c6 * T::constant(0.22) + c246
+                + c368 * T::constant(1.9500000000000002) + T::constant(0.03) * c430
+                + c555 * T::constant(2.8531) + c628 * T::constant(0.0873)
+                + c761 * T::constant(3.7121910000000002) + c834 * T::constant(0.169401)
+                + c969 * T::constant(4.52996947) + c1042 * T::constant(0.27399069)
+                + c1175 * T::constant(5.308950810300001)
+                + c1248 * T::constant(0.3989301465) + c1382 * T::constant(6.051481872715)
+                + c1455 * T::constant(0.542241464949)
+                + c1589 * T::constant(6.75975260837823)
+                + c1662 * T::constant(0.70209626253249)
+                + c1796 * T::constant(7.435806903209967)
+                + c1869 * T::constant(0.8768049902825372);
+            let c1925: T = c19 + c41 + c7 * T::constant(0.22) + c285
+                + T::constant(0.020000000000000004) * c368 + c430 * T::constant(1.96)
+                + c555 * T::constant(0.058200000000000016) + c628 * T::constant(2.8822)
+                + c761 * T::constant(0.11293400000000002)
+                + c834 * T::constant(3.7686580000000003)
+                + c969 * T::constant(0.18266046000000005)
+                + c1042 * T::constant(4.6212997)
+                + c1175 * T::constant(0.2659534310000001)
+                + c1248 * T::constant(5.4419275258)
+                + c1382 * T::constant(0.36149430996600007)
+                + c1455 * T::constant(6.232229027698)
+                + c1589 * T::constant(0.4680641750216601)
+                + c1662 * T::constant(6.993784695889059)
+                + c1796 * T::constant(0.5845366601883583)
+                + c1869 * T::constant(7.728075233304146);
+            qp.g[0] = c1872;
+            qp.g[1] = c1877;
+            qp.g[2] = c1883;
+            qp.g[3] = c1889;
+            qp.g[4] = c1895;
+            qp.g[5] = c1901;
+            qp.g[6] = c1908;
+            qp.g[7] = c1925;
         }
     }
     #[inline(always)]
@@ -1225,14 +716,8 @@ for RateLimitedKernels<T> {
     ) {
         let p = params.scalars();
         let uprev = reference.previous_input.to_array();
-        let lo: [T; 2usize] = [
-            <T as ::mpc_runtime::Scalar>::constant(0.0),
-            <T as ::mpc_runtime::Scalar>::constant(0.0),
-        ];
-        let hi: [T; 2usize] = [
-            <T as ::mpc_runtime::Scalar>::constant(2.0),
-            <T as ::mpc_runtime::Scalar>::constant(2.0),
-        ];
+        let lo: [T; 2usize] = [T::constant(0.0), T::constant(0.0)];
+        let hi: [T; 2usize] = [T::constant(2.0), T::constant(2.0)];
         for j in 0..4usize {
             for i in 0..2usize {
                 qp.lb[j * 2usize + i] = lo[i];
@@ -1301,9 +786,9 @@ for RateLimitedKernels<T> {
             self.jac[k] = jac;
             let (obs, obs_jac) = RateLimited::observe(&next, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
             self.obs[k] = obs;
@@ -1318,21 +803,11 @@ for RateLimitedKernels<T> {
         for k in (0..12usize).rev() {
             let obs = &self.obs[k];
             let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
-            dy[0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(10.0)
-                    * (obs[0usize] - reference.track[k][0usize]);
-            dy[1usize]
-                += <T as ::mpc_runtime::Scalar>::constant(10.0)
-                    * (obs[1usize] - reference.track[k][1usize]);
+            dy[0usize] += T::constant(10.0) * (obs[0usize] - reference.track[k][0usize]);
+            dy[1usize] += T::constant(10.0) * (obs[1usize] - reference.track[k][1usize]);
             let c: [[T; 2usize]; 2usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                ],
+                [T::constant(1.0), T::constant(0.0)],
+                [T::constant(0.0), T::constant(1.0)],
             ];
             for o in 0..2usize {
                 for i in 0..2usize {
@@ -1340,14 +815,8 @@ for RateLimitedKernels<T> {
                 }
             }
             let b: [[T; 2usize]; 2usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.1),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.1),
-                ],
+                [T::constant(0.1), T::constant(0.0)],
+                [T::constant(0.0), T::constant(0.1)],
             ];
             let m = k.min(3usize);
             for i in 0..2usize {
@@ -1356,14 +825,8 @@ for RateLimitedKernels<T> {
                 }
             }
             let a: [[T; 2usize]; 2usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.95),
-                    <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004),
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.03),
-                    <T as ::mpc_runtime::Scalar>::constant(0.96),
-                ],
+                [T::constant(0.95), T::constant(0.020000000000000004)],
+                [T::constant(0.03), T::constant(0.96)],
             ];
             lambda = ::core::array::from_fn(|i| {
                 let mut s = <T as ::mpc_runtime::Real>::ZERO;
@@ -1376,44 +839,34 @@ for RateLimitedKernels<T> {
         for j in 0..4usize {
             let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
             grad[j * 2usize + 0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.02)
-                    * (moves[j][0usize] - uref[0usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.2)
-                        * (moves[j][0usize] - previous);
+                += T::constant(0.02) * (moves[j][0usize] - uref[0usize])
+                    + T::constant(0.2) * (moves[j][0usize] - previous);
             if j > 0 {
                 grad[(j - 1) * 2usize + 0usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.2)
-                        * (moves[j][0usize] - previous);
+                    -= T::constant(0.2) * (moves[j][0usize] - previous);
             }
         }
         for j in 0..4usize {
             let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
             grad[j * 2usize + 1usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.02)
-                    * (moves[j][1usize] - uref[1usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.2)
-                        * (moves[j][1usize] - previous);
+                += T::constant(0.02) * (moves[j][1usize] - uref[1usize])
+                    + T::constant(0.2) * (moves[j][1usize] - previous);
             if j > 0 {
                 grad[(j - 1) * 2usize + 1usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.2)
-                        * (moves[j][1usize] - previous);
+                    -= T::constant(0.2) * (moves[j][1usize] - previous);
             }
         }
         for j in 0..4usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+            cost += T::constant(0.01) * e * e + T::constant(0.1) * d * d;
         }
         for j in 0..4usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+            cost += T::constant(0.01) * e * e + T::constant(0.1) * d * d;
         }
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -1441,25 +894,21 @@ for RateLimitedKernels<T> {
             states[k] = x;
             let obs = RateLimited::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
         }
         for j in 0..4usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+            cost += T::constant(0.01) * e * e + T::constant(0.1) * d * d;
         }
         for j in 0..4usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1) * d * d;
+            cost += T::constant(0.01) * e * e + T::constant(0.1) * d * d;
         }
         (cost, states)
     }

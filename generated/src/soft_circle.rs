@@ -185,8 +185,8 @@ impl SoftCircle {
         u: &[S; 2usize],
         p: &[S; 3usize],
     ) -> [S; 2usize] {
-        let t2: S = u[0usize];
-        let t3: S = u[1usize];
+        let t2: S = u[0];
+        let t3: S = u[1];
         [t2, t3]
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
@@ -197,14 +197,8 @@ impl SoftCircle {
         u: &[S; 2usize],
         p: &[S; 3usize],
     ) -> [S; 2usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = u[0usize];
-        let t3: S = u[1usize];
-        let t8: S = t2 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t9: S = t0 + t8;
-        let t10: S = t3 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t11: S = t1 + t10;
+        let t9: S = x[0] + u[0] * S::constant(0.1);
+        let t11: S = x[1] + u[1] * S::constant(0.1);
         [t9, t11]
     }
     /// The declared outputs.
@@ -214,15 +208,9 @@ impl SoftCircle {
         x: &[S; 2usize],
         p: &[S; 3usize],
     ) -> [S; 1usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t4: S = p[0usize];
-        let t5: S = p[1usize];
-        let t12: S = t0 - t4;
-        let t13: S = t12 * t12;
-        let t14: S = t1 - t5;
-        let t15: S = t14 * t14;
-        let t16: S = t13 + t15;
+        let t12: S = x[0] - p[0];
+        let t14: S = x[1] - p[1];
+        let t16: S = t12 * t12 + t14 * t14;
         [t16]
     }
     ///The step and its Jacobian's 0 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
@@ -233,14 +221,8 @@ impl SoftCircle {
         u: &[S; 2usize],
         p: &[S; 3usize],
     ) -> ([S; 2usize], [S; 0usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = u[0usize];
-        let t3: S = u[1usize];
-        let t8: S = t2 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t9: S = t0 + t8;
-        let t10: S = t3 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t11: S = t1 + t10;
+        let t9: S = x[0] + u[0] * S::constant(0.1);
+        let t11: S = x[1] + u[1] * S::constant(0.1);
         ([t9, t11], [])
     }
     ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states.
@@ -250,17 +232,13 @@ impl SoftCircle {
         x: &[S; 2usize],
         p: &[S; 3usize],
     ) -> ([S; 3usize], [S; 2usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t4: S = p[0usize];
-        let t5: S = p[1usize];
-        let t12: S = t0 - t4;
-        let t13: S = t12 * t12;
-        let t14: S = t1 - t5;
-        let t15: S = t14 * t14;
-        let t16: S = t13 + t15;
-        let t20: S = t12 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t21: S = t14 * <S as ::mpc_runtime::Scalar>::constant(2.0);
+        let t0: S = x[0];
+        let t1: S = x[1];
+        let t12: S = t0 - p[0];
+        let t14: S = t1 - p[1];
+        let t16: S = t12 * t12 + t14 * t14;
+        let t20: S = t12 * S::constant(2.0);
+        let t21: S = t14 * S::constant(2.0);
         ([t0, t1, t16], [t20, t21])
     }
     /// The observed quantities alone (what the objective needs).
@@ -270,15 +248,11 @@ impl SoftCircle {
         x: &[S; 2usize],
         p: &[S; 3usize],
     ) -> [S; 3usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t4: S = p[0usize];
-        let t5: S = p[1usize];
-        let t12: S = t0 - t4;
-        let t13: S = t12 * t12;
-        let t14: S = t1 - t5;
-        let t15: S = t14 * t14;
-        let t16: S = t13 + t15;
+        let t0: S = x[0];
+        let t1: S = x[1];
+        let t12: S = t0 - p[0];
+        let t14: S = t1 - p[1];
+        let t16: S = t12 * t12 + t14 * t14;
         [t0, t1, t16]
     }
 }
@@ -384,66 +358,54 @@ for SoftCircleKernels<T> {
     const GRADIENT_OPERATIONS: usize = SoftCircle::GRADIENT_OPERATIONS;
     const OBJECTIVE_OPERATIONS: usize = SoftCircle::OBJECTIVE_OPERATIONS;
     fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 18usize, 12usize>) {
-        qp.h[0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            1.4000000000000001,
-        );
-        qp.h[1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.h[0usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.h[1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            1.4000000000000001,
-        );
-        qp.h[2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(
-            1.0999999999999999,
-        );
-        qp.h[0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(
-            1.0999999999999999,
-        );
-        qp.h[2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.h[1usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.h[2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(1.3);
-        qp.h[3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.h[0usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.h[3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(
-            1.0999999999999999,
-        );
-        qp.h[1usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(
-            1.0999999999999999,
-        );
-        qp.h[3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.h[2usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.h[3usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(1.3);
-        qp.h[4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(5.5);
-        qp.h[0usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(5.5);
-        qp.h[4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.h[1usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.h[4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(5.5);
-        qp.h[2usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(5.5);
-        qp.h[4usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.h[3usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.h[4usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(38.69999999999999);
-        qp.h[5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.h[0usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.h[5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(5.5);
-        qp.h[1usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(5.5);
-        qp.h[5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.h[2usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.h[5usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(5.5);
-        qp.h[3usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(5.5);
-        qp.h[5usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.h[4usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.h[5usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(38.69999999999999);
-        qp.a[0usize + 0usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.a[0usize + 0usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.a[0usize + 0usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.a[0usize + 0usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.a[0usize + 1usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        qp.a[0usize + 1usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
+        qp.h[0][0] = T::constant(1.4000000000000001);
+        qp.h[1][0] = T::constant(0.0);
+        qp.h[0][1] = T::constant(0.0);
+        qp.h[1][1] = T::constant(1.4000000000000001);
+        qp.h[2][0] = T::constant(1.0999999999999999);
+        qp.h[0][2] = T::constant(1.0999999999999999);
+        qp.h[2][1] = T::constant(0.0);
+        qp.h[1][2] = T::constant(0.0);
+        qp.h[2][2] = T::constant(1.3);
+        qp.h[3][0] = T::constant(0.0);
+        qp.h[0][3] = T::constant(0.0);
+        qp.h[3][1] = T::constant(1.0999999999999999);
+        qp.h[1][3] = T::constant(1.0999999999999999);
+        qp.h[3][2] = T::constant(0.0);
+        qp.h[2][3] = T::constant(0.0);
+        qp.h[3][3] = T::constant(1.3);
+        qp.h[4][0] = T::constant(5.5);
+        qp.h[0][4] = T::constant(5.5);
+        qp.h[4][1] = T::constant(0.0);
+        qp.h[1][4] = T::constant(0.0);
+        qp.h[4][2] = T::constant(5.5);
+        qp.h[2][4] = T::constant(5.5);
+        qp.h[4][3] = T::constant(0.0);
+        qp.h[3][4] = T::constant(0.0);
+        qp.h[4][4] = T::constant(38.69999999999999);
+        qp.h[5][0] = T::constant(0.0);
+        qp.h[0][5] = T::constant(0.0);
+        qp.h[5][1] = T::constant(5.5);
+        qp.h[1][5] = T::constant(5.5);
+        qp.h[5][2] = T::constant(0.0);
+        qp.h[2][5] = T::constant(0.0);
+        qp.h[5][3] = T::constant(5.5);
+        qp.h[3][5] = T::constant(5.5);
+        qp.h[5][4] = T::constant(0.0);
+        qp.h[4][5] = T::constant(0.0);
+        qp.h[5][5] = T::constant(38.69999999999999);
+        qp.a[0 + 0][2] = T::constant(0.0);
+        qp.a[0 + 0][3] = T::constant(0.0);
+        qp.a[0 + 0][4] = T::constant(0.0);
+        qp.a[0 + 0][5] = T::constant(0.0);
+        qp.a[0 + 1][4] = T::constant(0.0);
+        qp.a[0 + 1][5] = T::constant(0.0);
         for k in 0..12usize {
             let (v, r) = (6usize + 0usize + k, 0usize + k);
-            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(0.4);
-            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(20.0);
+            qp.h[v][v] = T::constant(0.4);
+            qp.g[v] = T::constant(20.0);
             qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
+            qp.a[r][v] = T::constant(1.0);
         }
     }
     fn check(
@@ -495,14 +457,12 @@ for SoftCircleKernels<T> {
             finite_model = finite_model & finite(&next) & finite(&obs)
                 & finite(&obs_jac);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             let v = p[2usize] - obs[2usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(20.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(0.2) * v * v;
+                cost += T::constant(20.0) * v + T::constant(0.2) * v * v;
             }
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
@@ -512,17 +472,13 @@ for SoftCircleKernels<T> {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
         }
         for j in 0..3usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
         }
         if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -539,492 +495,222 @@ for SoftCircleKernels<T> {
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         {
-            let c0: T = moves[0usize][0usize];
-            let c1: T = moves[0usize][1usize];
-            let c2: T = moves[1usize][0usize];
-            let c3: T = moves[1usize][1usize];
-            let c4: T = moves[2usize][0usize];
-            let c5: T = moves[2usize][1usize];
-            let c6: T = uref[0usize];
-            let c7: T = uref[1usize];
-            let c13: T = c6 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c14: T = c7 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c15: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.2);
-            let c16: T = c13 + c15;
-            let c17: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.2);
-            let c18: T = c14 + c17;
-            let c19: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.2);
-            let c20: T = c13 + c19;
-            let c21: T = c3 * <T as ::mpc_runtime::Scalar>::constant(0.2);
-            let c22: T = c14 + c21;
-            let c23: T = c4 * <T as ::mpc_runtime::Scalar>::constant(0.2);
-            let c24: T = c13 + c23;
-            let c25: T = c5 * <T as ::mpc_runtime::Scalar>::constant(0.2);
-            let c26: T = c14 + c25;
-            let c29: T = self.obs[0usize][0usize];
-            let c30: T = self.obs[0usize][1usize];
-            let c31: T = self.obs[0usize][2usize];
-            let c32: T = self.obs_jac[0usize][0usize];
-            let c33: T = self.obs_jac[0usize][1usize];
-            let c34: T = reference.track[0usize][0usize];
-            let c35: T = reference.track[0usize][1usize];
-            let c40: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c32;
-            let c41: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c33;
-            let c42: T = c0 * c40;
-            let c43: T = c31 - c42;
-            let c44: T = c1 * c41;
-            let c45: T = c43 - c44;
-            let c46: T = c29 - c34;
-            let c48: T = c16 + c46;
-            let c50: T = c30 - c35;
-            let c51: T = c18 + c50;
-            let c52: T = self.obs[1usize][0usize];
-            let c53: T = self.obs[1usize][1usize];
-            let c54: T = self.obs[1usize][2usize];
-            let c55: T = self.obs_jac[1usize][0usize];
-            let c56: T = self.obs_jac[1usize][1usize];
-            let c57: T = reference.track[1usize][0usize];
-            let c58: T = reference.track[1usize][1usize];
-            let c65: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c55;
-            let c66: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c56;
-            let c67: T = c0 * c65;
-            let c68: T = c54 - c67;
-            let c69: T = c1 * c66;
-            let c70: T = c68 - c69;
-            let c71: T = c2 * c65;
-            let c72: T = c70 - c71;
-            let c73: T = c3 * c66;
-            let c74: T = c72 - c73;
-            let c75: T = c52 - c57;
-            let c76: T = c48 + c75;
-            let c78: T = c20 + c75;
-            let c79: T = c53 - c58;
-            let c80: T = c51 + c79;
-            let c81: T = c22 + c79;
-            let c82: T = self.obs[2usize][0usize];
-            let c83: T = self.obs[2usize][1usize];
-            let c84: T = self.obs[2usize][2usize];
-            let c85: T = self.obs_jac[2usize][0usize];
-            let c86: T = self.obs_jac[2usize][1usize];
-            let c87: T = reference.track[2usize][0usize];
-            let c88: T = reference.track[2usize][1usize];
-            let c97: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c85;
-            let c98: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c86;
-            let c99: T = c0 * c97;
-            let c100: T = c84 - c99;
-            let c101: T = c1 * c98;
-            let c102: T = c100 - c101;
-            let c103: T = c2 * c97;
-            let c104: T = c102 - c103;
-            let c105: T = c3 * c98;
-            let c106: T = c104 - c105;
-            let c107: T = c4 * c97;
-            let c108: T = c106 - c107;
-            let c109: T = c5 * c98;
-            let c110: T = c108 - c109;
-            let c111: T = c82 - c87;
-            let c112: T = c76 + c111;
-            let c114: T = c78 + c111;
-            let c115: T = c24 + c111;
-            let c116: T = c83 - c88;
-            let c117: T = c80 + c116;
-            let c118: T = c81 + c116;
-            let c119: T = c26 + c116;
-            let c120: T = self.obs[3usize][0usize];
-            let c121: T = self.obs[3usize][1usize];
-            let c122: T = self.obs[3usize][2usize];
-            let c123: T = self.obs_jac[3usize][0usize];
-            let c124: T = self.obs_jac[3usize][1usize];
-            let c125: T = reference.track[3usize][0usize];
-            let c126: T = reference.track[3usize][1usize];
-            let c133: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c123;
-            let c134: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c124;
-            let c135: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c123;
-            let c136: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c124;
-            let c137: T = c0 * c133;
-            let c138: T = c122 - c137;
-            let c139: T = c1 * c134;
-            let c140: T = c138 - c139;
-            let c141: T = c2 * c133;
-            let c142: T = c140 - c141;
-            let c143: T = c3 * c134;
-            let c144: T = c142 - c143;
-            let c145: T = c4 * c135;
-            let c146: T = c144 - c145;
-            let c147: T = c5 * c136;
-            let c148: T = c146 - c147;
-            let c149: T = c120 - c125;
-            let c150: T = c112 + c149;
-            let c152: T = c114 + c149;
-            let c154: T = c149 * <T as ::mpc_runtime::Scalar>::constant(2.0);
-            let c155: T = c115 + c154;
-            let c157: T = c121 - c126;
-            let c158: T = c117 + c157;
-            let c159: T = c118 + c157;
-            let c160: T = <T as ::mpc_runtime::Scalar>::constant(2.0) * c157;
-            let c161: T = c119 + c160;
-            let c162: T = self.obs[4usize][0usize];
-            let c163: T = self.obs[4usize][1usize];
-            let c164: T = self.obs[4usize][2usize];
-            let c165: T = self.obs_jac[4usize][0usize];
-            let c166: T = self.obs_jac[4usize][1usize];
-            let c167: T = reference.track[4usize][0usize];
-            let c168: T = reference.track[4usize][1usize];
-            let c177: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c165;
-            let c178: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c166;
-            let c179: T = <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004)
-                * c165;
-            let c180: T = <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004)
-                * c166;
-            let c181: T = c0 * c177;
-            let c182: T = c164 - c181;
-            let c183: T = c1 * c178;
-            let c184: T = c182 - c183;
-            let c185: T = c2 * c177;
-            let c186: T = c184 - c185;
-            let c187: T = c3 * c178;
-            let c188: T = c186 - c187;
-            let c189: T = c4 * c179;
-            let c190: T = c188 - c189;
-            let c191: T = c5 * c180;
-            let c192: T = c190 - c191;
-            let c193: T = c162 - c167;
-            let c194: T = c150 + c193;
-            let c196: T = c152 + c193;
-            let c198: T = c193
-                * <T as ::mpc_runtime::Scalar>::constant(3.0000000000000004);
-            let c199: T = c155 + c198;
-            let c203: T = c163 - c168;
-            let c204: T = c158 + c203;
-            let c205: T = c159 + c203;
-            let c206: T = <T as ::mpc_runtime::Scalar>::constant(3.0000000000000004)
-                * c203;
-            let c207: T = c161 + c206;
-            let c208: T = self.obs[5usize][0usize];
-            let c209: T = self.obs[5usize][1usize];
-            let c210: T = self.obs[5usize][2usize];
-            let c211: T = self.obs_jac[5usize][0usize];
-            let c212: T = self.obs_jac[5usize][1usize];
-            let c213: T = reference.track[5usize][0usize];
-            let c214: T = reference.track[5usize][1usize];
-            let c223: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c211;
-            let c224: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c212;
-            let c225: T = <T as ::mpc_runtime::Scalar>::constant(0.4) * c211;
-            let c226: T = <T as ::mpc_runtime::Scalar>::constant(0.4) * c212;
-            let c227: T = c0 * c223;
-            let c228: T = c210 - c227;
-            let c229: T = c1 * c224;
-            let c230: T = c228 - c229;
-            let c231: T = c2 * c223;
-            let c232: T = c230 - c231;
-            let c233: T = c3 * c224;
-            let c234: T = c232 - c233;
-            let c235: T = c4 * c225;
-            let c236: T = c234 - c235;
-            let c237: T = c5 * c226;
-            let c238: T = c236 - c237;
-            let c239: T = c208 - c213;
-            let c240: T = c194 + c239;
-            let c242: T = c196 + c239;
-            let c244: T = c239 * <T as ::mpc_runtime::Scalar>::constant(4.0);
-            let c245: T = c199 + c244;
-            let c248: T = c209 - c214;
-            let c249: T = c204 + c248;
-            let c250: T = c205 + c248;
-            let c251: T = <T as ::mpc_runtime::Scalar>::constant(4.0) * c248;
-            let c252: T = c207 + c251;
-            let c253: T = self.obs[6usize][0usize];
-            let c254: T = self.obs[6usize][1usize];
-            let c255: T = self.obs[6usize][2usize];
-            let c256: T = self.obs_jac[6usize][0usize];
-            let c257: T = self.obs_jac[6usize][1usize];
-            let c258: T = reference.track[6usize][0usize];
-            let c259: T = reference.track[6usize][1usize];
-            let c268: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c256;
-            let c269: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c257;
-            let c270: T = <T as ::mpc_runtime::Scalar>::constant(0.5) * c256;
-            let c271: T = <T as ::mpc_runtime::Scalar>::constant(0.5) * c257;
-            let c272: T = c0 * c268;
-            let c273: T = c255 - c272;
-            let c274: T = c1 * c269;
-            let c275: T = c273 - c274;
-            let c276: T = c2 * c268;
-            let c277: T = c275 - c276;
-            let c278: T = c3 * c269;
-            let c279: T = c277 - c278;
-            let c280: T = c4 * c270;
-            let c281: T = c279 - c280;
-            let c282: T = c5 * c271;
-            let c283: T = c281 - c282;
-            let c284: T = c253 - c258;
-            let c285: T = c240 + c284;
-            let c287: T = c242 + c284;
-            let c289: T = c284 * <T as ::mpc_runtime::Scalar>::constant(5.0);
-            let c290: T = c245 + c289;
-            let c294: T = c254 - c259;
-            let c295: T = c249 + c294;
-            let c296: T = c250 + c294;
-            let c297: T = <T as ::mpc_runtime::Scalar>::constant(5.0) * c294;
-            let c298: T = c252 + c297;
-            let c299: T = self.obs[7usize][0usize];
-            let c300: T = self.obs[7usize][1usize];
-            let c301: T = self.obs[7usize][2usize];
-            let c302: T = self.obs_jac[7usize][0usize];
-            let c303: T = self.obs_jac[7usize][1usize];
-            let c304: T = reference.track[7usize][0usize];
-            let c305: T = reference.track[7usize][1usize];
-            let c314: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c302;
-            let c315: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c303;
-            let c316: T = <T as ::mpc_runtime::Scalar>::constant(0.6) * c302;
-            let c317: T = <T as ::mpc_runtime::Scalar>::constant(0.6) * c303;
-            let c318: T = c0 * c314;
-            let c319: T = c301 - c318;
-            let c320: T = c1 * c315;
-            let c321: T = c319 - c320;
-            let c322: T = c2 * c314;
-            let c323: T = c321 - c322;
-            let c324: T = c3 * c315;
-            let c325: T = c323 - c324;
-            let c326: T = c4 * c316;
-            let c327: T = c325 - c326;
-            let c328: T = c5 * c317;
-            let c329: T = c327 - c328;
-            let c330: T = c299 - c304;
-            let c331: T = c285 + c330;
-            let c333: T = c287 + c330;
-            let c335: T = c330 * <T as ::mpc_runtime::Scalar>::constant(6.0);
-            let c336: T = c290 + c335;
-            let c340: T = c300 - c305;
-            let c341: T = c295 + c340;
-            let c342: T = c296 + c340;
-            let c343: T = <T as ::mpc_runtime::Scalar>::constant(6.0) * c340;
-            let c344: T = c298 + c343;
-            let c345: T = self.obs[8usize][0usize];
-            let c346: T = self.obs[8usize][1usize];
-            let c347: T = self.obs[8usize][2usize];
-            let c348: T = self.obs_jac[8usize][0usize];
-            let c349: T = self.obs_jac[8usize][1usize];
-            let c350: T = reference.track[8usize][0usize];
-            let c351: T = reference.track[8usize][1usize];
-            let c360: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c348;
-            let c361: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c349;
-            let c362: T = <T as ::mpc_runtime::Scalar>::constant(0.7) * c348;
-            let c363: T = <T as ::mpc_runtime::Scalar>::constant(0.7) * c349;
-            let c364: T = c0 * c360;
-            let c365: T = c347 - c364;
-            let c366: T = c1 * c361;
-            let c367: T = c365 - c366;
-            let c368: T = c2 * c360;
-            let c369: T = c367 - c368;
-            let c370: T = c3 * c361;
-            let c371: T = c369 - c370;
-            let c372: T = c4 * c362;
-            let c373: T = c371 - c372;
-            let c374: T = c5 * c363;
-            let c375: T = c373 - c374;
-            let c376: T = c345 - c350;
-            let c377: T = c331 + c376;
-            let c379: T = c333 + c376;
-            let c381: T = c376 * <T as ::mpc_runtime::Scalar>::constant(7.0);
-            let c382: T = c336 + c381;
-            let c386: T = c346 - c351;
-            let c387: T = c341 + c386;
-            let c388: T = c342 + c386;
-            let c389: T = <T as ::mpc_runtime::Scalar>::constant(7.0) * c386;
-            let c390: T = c344 + c389;
-            let c391: T = self.obs[9usize][0usize];
-            let c392: T = self.obs[9usize][1usize];
-            let c393: T = self.obs[9usize][2usize];
-            let c394: T = self.obs_jac[9usize][0usize];
-            let c395: T = self.obs_jac[9usize][1usize];
-            let c396: T = reference.track[9usize][0usize];
-            let c397: T = reference.track[9usize][1usize];
-            let c406: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c394;
-            let c407: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c395;
-            let c408: T = <T as ::mpc_runtime::Scalar>::constant(0.7999999999999999)
-                * c394;
-            let c409: T = <T as ::mpc_runtime::Scalar>::constant(0.7999999999999999)
-                * c395;
-            let c410: T = c0 * c406;
-            let c411: T = c393 - c410;
-            let c412: T = c1 * c407;
-            let c413: T = c411 - c412;
-            let c414: T = c2 * c406;
-            let c415: T = c413 - c414;
-            let c416: T = c3 * c407;
-            let c417: T = c415 - c416;
-            let c418: T = c4 * c408;
-            let c419: T = c417 - c418;
-            let c420: T = c5 * c409;
-            let c421: T = c419 - c420;
-            let c422: T = c391 - c396;
-            let c423: T = c377 + c422;
-            let c425: T = c379 + c422;
-            let c427: T = c422
-                * <T as ::mpc_runtime::Scalar>::constant(7.999999999999999);
-            let c428: T = c382 + c427;
-            let c432: T = c392 - c397;
-            let c433: T = c387 + c432;
-            let c434: T = c388 + c432;
-            let c435: T = <T as ::mpc_runtime::Scalar>::constant(7.999999999999999)
-                * c432;
-            let c436: T = c390 + c435;
-            let c437: T = self.obs[10usize][0usize];
-            let c438: T = self.obs[10usize][1usize];
-            let c439: T = self.obs[10usize][2usize];
-            let c440: T = self.obs_jac[10usize][0usize];
-            let c441: T = self.obs_jac[10usize][1usize];
-            let c442: T = reference.track[10usize][0usize];
-            let c443: T = reference.track[10usize][1usize];
-            let c452: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c440;
-            let c453: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c441;
-            let c454: T = <T as ::mpc_runtime::Scalar>::constant(0.8999999999999999)
-                * c440;
-            let c455: T = <T as ::mpc_runtime::Scalar>::constant(0.8999999999999999)
-                * c441;
-            let c456: T = c0 * c452;
-            let c457: T = c439 - c456;
-            let c458: T = c1 * c453;
-            let c459: T = c457 - c458;
-            let c460: T = c2 * c452;
-            let c461: T = c459 - c460;
-            let c462: T = c3 * c453;
-            let c463: T = c461 - c462;
-            let c464: T = c4 * c454;
-            let c465: T = c463 - c464;
-            let c466: T = c5 * c455;
-            let c467: T = c465 - c466;
-            let c468: T = c437 - c442;
-            let c469: T = c423 + c468;
-            let c471: T = c425 + c468;
-            let c473: T = c468 * <T as ::mpc_runtime::Scalar>::constant(9.0);
-            let c474: T = c428 + c473;
-            let c479: T = c438 - c443;
-            let c480: T = c433 + c479;
-            let c481: T = c434 + c479;
-            let c482: T = <T as ::mpc_runtime::Scalar>::constant(9.0) * c479;
-            let c483: T = c436 + c482;
-            let c484: T = self.obs[11usize][0usize];
-            let c485: T = self.obs[11usize][1usize];
-            let c486: T = self.obs[11usize][2usize];
-            let c487: T = self.obs_jac[11usize][0usize];
-            let c488: T = self.obs_jac[11usize][1usize];
-            let c489: T = reference.track[11usize][0usize];
-            let c490: T = reference.track[11usize][1usize];
-            let c499: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c487;
-            let c500: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c488;
-            let c501: T = <T as ::mpc_runtime::Scalar>::constant(0.9999999999999999)
-                * c487;
-            let c502: T = <T as ::mpc_runtime::Scalar>::constant(0.9999999999999999)
-                * c488;
-            let c503: T = c0 * c499;
-            let c504: T = c486 - c503;
-            let c505: T = c1 * c500;
-            let c506: T = c504 - c505;
-            let c507: T = c2 * c499;
-            let c508: T = c506 - c507;
-            let c509: T = c3 * c500;
-            let c510: T = c508 - c509;
-            let c511: T = c4 * c501;
-            let c512: T = c510 - c511;
-            let c513: T = c5 * c502;
-            let c514: T = c512 - c513;
-            let c515: T = c484 - c489;
-            let c516: T = c469 + c515;
-            let c518: T = c471 + c515;
-            let c520: T = c515
-                * <T as ::mpc_runtime::Scalar>::constant(9.999999999999998);
-            let c521: T = c474 + c520;
-            let c525: T = c485 - c490;
-            let c526: T = c480 + c525;
-            let c527: T = c481 + c525;
-            let c528: T = <T as ::mpc_runtime::Scalar>::constant(9.999999999999998)
-                * c525;
-            let c529: T = c483 + c528;
-            qp.g[0usize] = c516;
-            qp.g[1usize] = c526;
-            qp.g[2usize] = c518;
-            qp.g[3usize] = c527;
-            qp.g[4usize] = c521;
-            qp.g[5usize] = c529;
-            qp.a[0usize + 0usize][0usize] = c40;
-            qp.a[0usize + 0usize][1usize] = c41;
-            self.offset[0usize + 0usize] = c45;
-            qp.a[0usize + 1usize][0usize] = c65;
-            qp.a[0usize + 1usize][1usize] = c66;
-            qp.a[0usize + 1usize][2usize] = c65;
-            qp.a[0usize + 1usize][3usize] = c66;
-            self.offset[0usize + 1usize] = c74;
-            qp.a[0usize + 2usize][0usize] = c97;
-            qp.a[0usize + 2usize][1usize] = c98;
-            qp.a[0usize + 2usize][2usize] = c97;
-            qp.a[0usize + 2usize][3usize] = c98;
-            qp.a[0usize + 2usize][4usize] = c97;
-            qp.a[0usize + 2usize][5usize] = c98;
-            self.offset[0usize + 2usize] = c110;
-            qp.a[0usize + 3usize][0usize] = c133;
-            qp.a[0usize + 3usize][1usize] = c134;
-            qp.a[0usize + 3usize][2usize] = c133;
-            qp.a[0usize + 3usize][3usize] = c134;
-            qp.a[0usize + 3usize][4usize] = c135;
-            qp.a[0usize + 3usize][5usize] = c136;
-            self.offset[0usize + 3usize] = c148;
-            qp.a[0usize + 4usize][0usize] = c177;
-            qp.a[0usize + 4usize][1usize] = c178;
-            qp.a[0usize + 4usize][2usize] = c177;
-            qp.a[0usize + 4usize][3usize] = c178;
-            qp.a[0usize + 4usize][4usize] = c179;
-            qp.a[0usize + 4usize][5usize] = c180;
-            self.offset[0usize + 4usize] = c192;
-            qp.a[0usize + 5usize][0usize] = c223;
-            qp.a[0usize + 5usize][1usize] = c224;
-            qp.a[0usize + 5usize][2usize] = c223;
-            qp.a[0usize + 5usize][3usize] = c224;
-            qp.a[0usize + 5usize][4usize] = c225;
-            qp.a[0usize + 5usize][5usize] = c226;
-            self.offset[0usize + 5usize] = c238;
-            qp.a[0usize + 6usize][0usize] = c268;
-            qp.a[0usize + 6usize][1usize] = c269;
-            qp.a[0usize + 6usize][2usize] = c268;
-            qp.a[0usize + 6usize][3usize] = c269;
-            qp.a[0usize + 6usize][4usize] = c270;
-            qp.a[0usize + 6usize][5usize] = c271;
-            self.offset[0usize + 6usize] = c283;
-            qp.a[0usize + 7usize][0usize] = c314;
-            qp.a[0usize + 7usize][1usize] = c315;
-            qp.a[0usize + 7usize][2usize] = c314;
-            qp.a[0usize + 7usize][3usize] = c315;
-            qp.a[0usize + 7usize][4usize] = c316;
-            qp.a[0usize + 7usize][5usize] = c317;
-            self.offset[0usize + 7usize] = c329;
-            qp.a[0usize + 8usize][0usize] = c360;
-            qp.a[0usize + 8usize][1usize] = c361;
-            qp.a[0usize + 8usize][2usize] = c360;
-            qp.a[0usize + 8usize][3usize] = c361;
-            qp.a[0usize + 8usize][4usize] = c362;
-            qp.a[0usize + 8usize][5usize] = c363;
-            self.offset[0usize + 8usize] = c375;
-            qp.a[0usize + 9usize][0usize] = c406;
-            qp.a[0usize + 9usize][1usize] = c407;
-            qp.a[0usize + 9usize][2usize] = c406;
-            qp.a[0usize + 9usize][3usize] = c407;
-            qp.a[0usize + 9usize][4usize] = c408;
-            qp.a[0usize + 9usize][5usize] = c409;
-            self.offset[0usize + 9usize] = c421;
-            qp.a[0usize + 10usize][0usize] = c452;
-            qp.a[0usize + 10usize][1usize] = c453;
-            qp.a[0usize + 10usize][2usize] = c452;
-            qp.a[0usize + 10usize][3usize] = c453;
-            qp.a[0usize + 10usize][4usize] = c454;
-            qp.a[0usize + 10usize][5usize] = c455;
-            self.offset[0usize + 10usize] = c467;
-            qp.a[0usize + 11usize][0usize] = c499;
-            qp.a[0usize + 11usize][1usize] = c500;
-            qp.a[0usize + 11usize][2usize] = c499;
-            qp.a[0usize + 11usize][3usize] = c500;
-            qp.a[0usize + 11usize][4usize] = c501;
-            qp.a[0usize + 11usize][5usize] = c502;
-            self.offset[0usize + 11usize] = c514;
+            let c0: T = moves[0][0];
+            let c1: T = moves[0][1];
+            let c2: T = moves[1][0];
+            let c3: T = moves[1][1];
+            let c4: T = moves[2][0];
+            let c5: T = moves[2][1];
+            let c13: T = uref[0] * T::constant(-0.2);
+            let c14: T = uref[1] * T::constant(-0.2);
+            let c40: T = T::constant(0.1) * self.obs_jac[0][0];
+            let c41: T = T::constant(0.1) * self.obs_jac[0][1];
+            let c45: T = self.obs[0][2] - c0 * c40 - c1 * c41;
+            let c65: T = T::constant(0.1) * self.obs_jac[1][0];
+            let c66: T = T::constant(0.1) * self.obs_jac[1][1];
+            let c74: T = self.obs[1][2] - c0 * c65 - c1 * c66 - c2 * c65 - c3 * c66;
+            let c75: T = self.obs[1][0] - reference.track[1][0];
+            let c79: T = self.obs[1][1] - reference.track[1][1];
+            let c97: T = T::constant(0.1) * self.obs_jac[2][0];
+            let c98: T = T::constant(0.1) * self.obs_jac[2][1];
+            let c110: T = self.obs[2][2] - c0 * c97 - c1 * c98 - c2 * c97 - c3 * c98
+                - c4 * c97 - c5 * c98;
+            let c111: T = self.obs[2][0] - reference.track[2][0];
+            let c116: T = self.obs[2][1] - reference.track[2][1];
+            let c123: T = self.obs_jac[3][0];
+            let c124: T = self.obs_jac[3][1];
+            let c133: T = T::constant(0.1) * c123;
+            let c134: T = T::constant(0.1) * c124;
+            let c135: T = T::constant(0.2) * c123;
+            let c136: T = T::constant(0.2) * c124;
+            let c148: T = self.obs[3][2] - c0 * c133 - c1 * c134 - c2 * c133 - c3 * c134
+                - c4 * c135 - c5 * c136;
+            let c149: T = self.obs[3][0] - reference.track[3][0];
+            let c157: T = self.obs[3][1] - reference.track[3][1];
+            let c165: T = self.obs_jac[4][0];
+            let c166: T = self.obs_jac[4][1];
+            let c177: T = T::constant(0.1) * c165;
+            let c178: T = T::constant(0.1) * c166;
+            let c179: T = T::constant(0.30000000000000004) * c165;
+            let c180: T = T::constant(0.30000000000000004) * c166;
+            let c192: T = self.obs[4][2] - c0 * c177 - c1 * c178 - c2 * c177 - c3 * c178
+                - c4 * c179 - c5 * c180;
+            let c193: T = self.obs[4][0] - reference.track[4][0];
+            let c203: T = self.obs[4][1] - reference.track[4][1];
+            let c211: T = self.obs_jac[5][0];
+            let c212: T = self.obs_jac[5][1];
+            let c223: T = T::constant(0.1) * c211;
+            let c224: T = T::constant(0.1) * c212;
+            let c225: T = T::constant(0.4) * c211;
+            let c226: T = T::constant(0.4) * c212;
+            let c238: T = self.obs[5][2] - c0 * c223 - c1 * c224 - c2 * c223 - c3 * c224
+                - c4 * c225 - c5 * c226;
+            let c239: T = self.obs[5][0] - reference.track[5][0];
+            let c248: T = self.obs[5][1] - reference.track[5][1];
+            let c256: T = self.obs_jac[6][0];
+            let c257: T = self.obs_jac[6][1];
+            let c268: T = T::constant(0.1) * c256;
+            let c269: T = T::constant(0.1) * c257;
+            let c270: T = T::constant(0.5) * c256;
+            let c271: T = T::constant(0.5) * c257;
+            let c283: T = self.obs[6][2] - c0 * c268 - c1 * c269 - c2 * c268 - c3 * c269
+                - c4 * c270 - c5 * c271;
+            let c284: T = self.obs[6][0] - reference.track[6][0];
+            let c294: T = self.obs[6][1] - reference.track[6][1];
+            let c302: T = self.obs_jac[7][0];
+            let c303: T = self.obs_jac[7][1];
+            let c314: T = T::constant(0.1) * c302;
+            let c315: T = T::constant(0.1) * c303;
+            let c316: T = T::constant(0.6) * c302;
+            let c317: T = T::constant(0.6) * c303;
+            let c329: T = self.obs[7][2] - c0 * c314 - c1 * c315 - c2 * c314 - c3 * c315
+                - c4 * c316 - c5 * c317;
+            let c330: T = self.obs[7][0] - reference.track[7][0];
+            let c340: T = self.obs[7][1] - reference.track[7][1];
+            let c348: T = self.obs_jac[8][0];
+            let c349: T = self.obs_jac[8][1];
+            let c360: T = T::constant(0.1) * c348;
+            let c361: T = T::constant(0.1) * c349;
+            let c362: T = T::constant(0.7) * c348;
+            let c363: T = T::constant(0.7) * c349;
+            let c375: T = self.obs[8][2] - c0 * c360 - c1 * c361 - c2 * c360 - c3 * c361
+                - c4 * c362 - c5 * c363;
+            let c376: T = self.obs[8][0] - reference.track[8][0];
+            let c386: T = self.obs[8][1] - reference.track[8][1];
+            let c394: T = self.obs_jac[9][0];
+            let c395: T = self.obs_jac[9][1];
+            let c406: T = T::constant(0.1) * c394;
+            let c407: T = T::constant(0.1) * c395;
+            let c408: T = T::constant(0.7999999999999999) * c394;
+            let c409: T = T::constant(0.7999999999999999) * c395;
+            let c421: T = self.obs[9][2] - c0 * c406 - c1 * c407 - c2 * c406 - c3 * c407
+                - c4 * c408 - c5 * c409;
+            let c422: T = self.obs[9][0] - reference.track[9][0];
+            let c432: T = self.obs[9][1] - reference.track[9][1];
+            let c440: T = self.obs_jac[10][0];
+            let c441: T = self.obs_jac[10][1];
+            let c452: T = T::constant(0.1) * c440;
+            let c453: T = T::constant(0.1) * c441;
+            let c454: T = T::constant(0.8999999999999999) * c440;
+            let c455: T = T::constant(0.8999999999999999) * c441;
+            let c467: T = self.obs[10][2] - c0 * c452 - c1 * c453 - c2 * c452 - c3 * c453
+                - c4 * c454 - c5 * c455;
+            let c468: T = self.obs[10][0] - reference.track[10][0];
+            let c479: T = self.obs[10][1] - reference.track[10][1];
+            let c487: T = self.obs_jac[11][0];
+            let c488: T = self.obs_jac[11][1];
+            let c499: T = T::constant(0.1) * c487;
+            let c500: T = T::constant(0.1) * c488;
+            let c501: T = T::constant(0.9999999999999999) * c487;
+            let c502: T = T::constant(0.9999999999999999) * c488;
+            let c514: T = self.obs[11][2] - c0 * c499 - c1 * c500 - c2 * c499 - c3 * c500
+                - c4 * c501 - c5 * c502;
+            let c515: T = self.obs[11][0] - reference.track[11][0];
+            let c516: T = c13 + c0 * T::constant(0.2)
+                + (self.obs[0][0] - reference.track[0][0]) + c75 + c111 + c149 + c193
+                + c239 + c284 + c330 + c376 + c422 + c468 + c515;
+            let c518: T = c13 + c2 * T::constant(0.2) + c75 + c111 + c149 + c193 + c239
+                + c284 + c330 + c376 + c422 + c468 + c515;
+            let c521: T = c13 + c4 * T::constant(0.2) + c111 + c149 * T::constant(2.0)
+                + c193 * T::constant(3.0000000000000004) + c239 * T::constant(4.0)
+                + c284 * T::constant(5.0) + c330 * T::constant(6.0)
+                + c376 * T::constant(7.0) + c422 * T::constant(7.999999999999999)
+                + c468 * T::constant(9.0) + c515 * T::constant(9.999999999999998);
+            let c525: T = self.obs[11][1] - reference.track[11][1];
+            let c526: T = c14 + c1 * T::constant(0.2)
+                + (self.obs[0][1] - reference.track[0][1]) + c79 + c116 + c157 + c203
+                + c248 + c294 + c340 + c386 + c432 + c479 + c525;
+            let c527: T = c14 + c3 * T::constant(0.2) + c79 + c116 + c157 + c203 + c248
+                + c294 + c340 + c386 + c432 + c479 + c525;
+            let c529: T = c14 + c5 * T::constant(0.2) + c116 + T::constant(2.0) * c157
+                + T::constant(3.0000000000000004) * c203 + T::constant(4.0) * c248
+                + T::constant(5.0) * c294 + T::constant(6.0) * c340
+                + T::constant(7.0) * c386 + T::constant(7.999999999999999) * c432
+                + T::constant(9.0) * c479 + T::constant(9.999999999999998) * c525;
+            qp.g[0] = c516;
+            qp.g[1] = c526;
+            qp.g[2] = c518;
+            qp.g[3] = c527;
+            qp.g[4] = c521;
+            qp.g[5] = c529;
+            qp.a[0 + 0][0] = c40;
+            qp.a[0 + 0][1] = c41;
+            self.offset[0 + 0] = c45;
+            qp.a[0 + 1][0] = c65;
+            qp.a[0 + 1][1] = c66;
+            qp.a[0 + 1][2] = c65;
+            qp.a[0 + 1][3] = c66;
+            self.offset[0 + 1] = c74;
+            qp.a[0 + 2][0] = c97;
+            qp.a[0 + 2][1] = c98;
+            qp.a[0 + 2][2] = c97;
+            qp.a[0 + 2][3] = c98;
+            qp.a[0 + 2][4] = c97;
+            qp.a[0 + 2][5] = c98;
+            self.offset[0 + 2] = c110;
+            qp.a[0 + 3][0] = c133;
+            qp.a[0 + 3][1] = c134;
+            qp.a[0 + 3][2] = c133;
+            qp.a[0 + 3][3] = c134;
+            qp.a[0 + 3][4] = c135;
+            qp.a[0 + 3][5] = c136;
+            self.offset[0 + 3] = c148;
+            qp.a[0 + 4][0] = c177;
+            qp.a[0 + 4][1] = c178;
+            qp.a[0 + 4][2] = c177;
+            qp.a[0 + 4][3] = c178;
+            qp.a[0 + 4][4] = c179;
+            qp.a[0 + 4][5] = c180;
+            self.offset[0 + 4] = c192;
+            qp.a[0 + 5][0] = c223;
+            qp.a[0 + 5][1] = c224;
+            qp.a[0 + 5][2] = c223;
+            qp.a[0 + 5][3] = c224;
+            qp.a[0 + 5][4] = c225;
+            qp.a[0 + 5][5] = c226;
+            self.offset[0 + 5] = c238;
+            qp.a[0 + 6][0] = c268;
+            qp.a[0 + 6][1] = c269;
+            qp.a[0 + 6][2] = c268;
+            qp.a[0 + 6][3] = c269;
+            qp.a[0 + 6][4] = c270;
+            qp.a[0 + 6][5] = c271;
+            self.offset[0 + 6] = c283;
+            qp.a[0 + 7][0] = c314;
+            qp.a[0 + 7][1] = c315;
+            qp.a[0 + 7][2] = c314;
+            qp.a[0 + 7][3] = c315;
+            qp.a[0 + 7][4] = c316;
+            qp.a[0 + 7][5] = c317;
+            self.offset[0 + 7] = c329;
+            qp.a[0 + 8][0] = c360;
+            qp.a[0 + 8][1] = c361;
+            qp.a[0 + 8][2] = c360;
+            qp.a[0 + 8][3] = c361;
+            qp.a[0 + 8][4] = c362;
+            qp.a[0 + 8][5] = c363;
+            self.offset[0 + 8] = c375;
+            qp.a[0 + 9][0] = c406;
+            qp.a[0 + 9][1] = c407;
+            qp.a[0 + 9][2] = c406;
+            qp.a[0 + 9][3] = c407;
+            qp.a[0 + 9][4] = c408;
+            qp.a[0 + 9][5] = c409;
+            self.offset[0 + 9] = c421;
+            qp.a[0 + 10][0] = c452;
+            qp.a[0 + 10][1] = c453;
+            qp.a[0 + 10][2] = c452;
+            qp.a[0 + 10][3] = c453;
+            qp.a[0 + 10][4] = c454;
+            qp.a[0 + 10][5] = c455;
+            self.offset[0 + 10] = c467;
+            qp.a[0 + 11][0] = c499;
+            qp.a[0 + 11][1] = c500;
+            qp.a[0 + 11][2] = c499;
+            qp.a[0 + 11][3] = c500;
+            qp.a[0 + 11][4] = c501;
+            qp.a[0 + 11][5] = c502;
+            self.offset[0 + 11] = c514;
         }
     }
     #[inline(always)]
@@ -1036,14 +722,8 @@ for SoftCircleKernels<T> {
     ) {
         let p = params.scalars();
         let uprev = reference.previous_input.to_array();
-        let lo: [T; 2usize] = [
-            <T as ::mpc_runtime::Scalar>::constant(-1.0),
-            <T as ::mpc_runtime::Scalar>::constant(-1.0),
-        ];
-        let hi: [T; 2usize] = [
-            <T as ::mpc_runtime::Scalar>::constant(1.0),
-            <T as ::mpc_runtime::Scalar>::constant(1.0),
-        ];
+        let lo: [T; 2usize] = [T::constant(-1.0), T::constant(-1.0)];
+        let hi: [T; 2usize] = [T::constant(1.0), T::constant(1.0)];
         for j in 0..3usize {
             for i in 0..2usize {
                 qp.lb[j * 2usize + i] = lo[i];
@@ -1091,14 +771,12 @@ for SoftCircleKernels<T> {
             self.jac[k] = jac;
             let (obs, obs_jac) = SoftCircle::observe(&next, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             let v = p[2usize] - obs[2usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(20.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(0.2) * v * v;
+                cost += T::constant(20.0) * v + T::constant(0.2) * v * v;
             }
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
@@ -1114,28 +792,17 @@ for SoftCircleKernels<T> {
         for k in (0..12usize).rev() {
             let obs = &self.obs[k];
             let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
-            dy[0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(10.0)
-                    * (obs[0usize] - reference.track[k][0usize]);
-            dy[1usize]
-                += <T as ::mpc_runtime::Scalar>::constant(10.0)
-                    * (obs[1usize] - reference.track[k][1usize]);
+            dy[0usize] += T::constant(10.0) * (obs[0usize] - reference.track[k][0usize]);
+            dy[1usize] += T::constant(10.0) * (obs[1usize] - reference.track[k][1usize]);
             let v = p[2usize] - obs[2usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
                 dy[2usize]
                     += -<T as ::mpc_runtime::Real>::ONE
-                        * (<T as ::mpc_runtime::Scalar>::constant(20.0)
-                            + <T as ::mpc_runtime::Scalar>::constant(0.4) * v);
+                        * (T::constant(20.0) + T::constant(0.4) * v);
             }
             let c: [[T; 2usize]; 3usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                ],
+                [T::constant(1.0), T::constant(0.0)],
+                [T::constant(0.0), T::constant(1.0)],
                 [self.obs_jac[k][0usize], self.obs_jac[k][1usize]],
             ];
             for o in 0..3usize {
@@ -1144,14 +811,8 @@ for SoftCircleKernels<T> {
                 }
             }
             let b: [[T; 2usize]; 2usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.1),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.1),
-                ],
+                [T::constant(0.1), T::constant(0.0)],
+                [T::constant(0.0), T::constant(0.1)],
             ];
             let m = k.min(2usize);
             for i in 0..2usize {
@@ -1160,14 +821,8 @@ for SoftCircleKernels<T> {
                 }
             }
             let a: [[T; 2usize]; 2usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                ],
+                [T::constant(1.0), T::constant(0.0)],
+                [T::constant(0.0), T::constant(1.0)],
             ];
             lambda = ::core::array::from_fn(|i| {
                 let mut s = <T as ::mpc_runtime::Real>::ZERO;
@@ -1180,44 +835,34 @@ for SoftCircleKernels<T> {
         for j in 0..3usize {
             let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
             grad[j * 2usize + 0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.2)
-                    * (moves[j][0usize] - uref[0usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0)
-                        * (moves[j][0usize] - previous);
+                += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                    + T::constant(0.0) * (moves[j][0usize] - previous);
             if j > 0 {
                 grad[(j - 1) * 2usize + 0usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.0)
-                        * (moves[j][0usize] - previous);
+                    -= T::constant(0.0) * (moves[j][0usize] - previous);
             }
         }
         for j in 0..3usize {
             let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
             grad[j * 2usize + 1usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.2)
-                    * (moves[j][1usize] - uref[1usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0)
-                        * (moves[j][1usize] - previous);
+                += T::constant(0.2) * (moves[j][1usize] - uref[1usize])
+                    + T::constant(0.0) * (moves[j][1usize] - previous);
             if j > 0 {
                 grad[(j - 1) * 2usize + 1usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.0)
-                        * (moves[j][1usize] - previous);
+                    -= T::constant(0.0) * (moves[j][1usize] - previous);
             }
         }
         for j in 0..3usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
         }
         for j in 0..3usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
         }
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -1245,31 +890,25 @@ for SoftCircleKernels<T> {
             states[k] = x;
             let obs = SoftCircle::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(5.0) * e * e;
+            cost += T::constant(5.0) * e * e;
             let v = p[2usize] - obs[2usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(20.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(0.2) * v * v;
+                cost += T::constant(20.0) * v + T::constant(0.2) * v * v;
             }
         }
         for j in 0..3usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
         }
         for j in 0..3usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
         }
         (cost, states)
     }

@@ -178,13 +178,11 @@ impl Unicycle {
         u: &[S; 2usize],
         p: &[S; 0usize],
     ) -> [S; 3usize] {
-        let t2: S = x[2usize];
-        let t3: S = u[0usize];
-        let t4: S = u[1usize];
-        let t5: S = ::mpc_runtime::Scalar::cos(t2);
-        let t6: S = t3 * t5;
-        let t7: S = ::mpc_runtime::Scalar::sin(t2);
-        let t8: S = t3 * t7;
+        let t2: S = x[2];
+        let t3: S = u[0];
+        let t4: S = u[1];
+        let t6: S = t3 * ::mpc_runtime::Scalar::cos(t2);
+        let t8: S = t3 * ::mpc_runtime::Scalar::sin(t2);
         [t6, t8, t4]
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
@@ -195,71 +193,39 @@ impl Unicycle {
         u: &[S; 2usize],
         p: &[S; 0usize],
     ) -> [S; 3usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t3: S = u[0usize];
-        let t4: S = u[1usize];
-        let t5: S = ::mpc_runtime::Scalar::cos(t2);
-        let t6: S = t3 * t5;
-        let t7: S = ::mpc_runtime::Scalar::sin(t2);
-        let t8: S = t3 * t7;
-        let t14: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.025);
+        let t2: S = x[2];
+        let t3: S = u[0];
+        let t4: S = u[1];
+        let t14: S = t4 * S::constant(0.025);
         let t15: S = t2 + t14;
-        let t16: S = ::mpc_runtime::Scalar::cos(t15);
-        let t17: S = t3 * t16;
-        let t18: S = ::mpc_runtime::Scalar::sin(t15);
-        let t19: S = t3 * t18;
-        let t29: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.05);
+        let t17: S = t3 * ::mpc_runtime::Scalar::cos(t15);
+        let t19: S = t3 * ::mpc_runtime::Scalar::sin(t15);
+        let t29: S = t4 * S::constant(0.05);
         let t30: S = t2 + t29;
-        let t31: S = ::mpc_runtime::Scalar::cos(t30);
-        let t32: S = t3 * t31;
-        let t33: S = ::mpc_runtime::Scalar::sin(t30);
-        let t34: S = t3 * t33;
-        let t35: S = t17 + t17;
-        let t37: S = t35 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t38: S = t6 + t37;
-        let t39: S = t32 + t38;
-        let t41: S = t39 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333);
-        let t42: S = t0 + t41;
-        let t43: S = t19 + t19;
-        let t44: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t43;
-        let t45: S = t8 + t44;
-        let t46: S = t34 + t45;
-        let t47: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t46;
-        let t48: S = t1 + t47;
-        let t49: S = t4 + t4;
-        let t50: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t49;
-        let t51: S = t4 + t50;
-        let t52: S = t4 + t51;
-        let t53: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t52;
+        let t53: S = S::constant(0.008333333333333333)
+            * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
         let t54: S = t2 + t53;
-        let t55: S = ::mpc_runtime::Scalar::cos(t54);
-        let t56: S = t3 * t55;
-        let t57: S = ::mpc_runtime::Scalar::sin(t54);
-        let t58: S = t3 * t57;
         let t63: S = t14 + t54;
-        let t64: S = ::mpc_runtime::Scalar::cos(t63);
-        let t65: S = t3 * t64;
-        let t66: S = ::mpc_runtime::Scalar::sin(t63);
-        let t67: S = t3 * t66;
+        let t65: S = t3 * ::mpc_runtime::Scalar::cos(t63);
+        let t67: S = t3 * ::mpc_runtime::Scalar::sin(t63);
         let t76: S = t29 + t54;
-        let t77: S = ::mpc_runtime::Scalar::cos(t76);
-        let t78: S = t3 * t77;
-        let t79: S = ::mpc_runtime::Scalar::sin(t76);
-        let t80: S = t3 * t79;
-        let t81: S = t65 + t65;
-        let t82: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t81;
-        let t83: S = t56 + t82;
-        let t84: S = t78 + t83;
-        let t85: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t84;
-        let t86: S = t42 + t85;
-        let t87: S = t67 + t67;
-        let t88: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t87;
-        let t89: S = t58 + t88;
-        let t90: S = t80 + t89;
-        let t91: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t90;
-        let t92: S = t48 + t91;
+        let t86: S = x[0]
+            + (t3 * ::mpc_runtime::Scalar::cos(t30)
+                + (t3 * ::mpc_runtime::Scalar::cos(t2) + (t17 + t17) * S::constant(2.0)))
+                * S::constant(0.008333333333333333)
+            + S::constant(0.008333333333333333)
+                * (t3 * ::mpc_runtime::Scalar::cos(t76)
+                    + (t3 * ::mpc_runtime::Scalar::cos(t54)
+                        + S::constant(2.0) * (t65 + t65)));
+        let t92: S = x[1]
+            + S::constant(0.008333333333333333)
+                * (t3 * ::mpc_runtime::Scalar::sin(t30)
+                    + (t3 * ::mpc_runtime::Scalar::sin(t2)
+                        + S::constant(2.0) * (t19 + t19)))
+            + S::constant(0.008333333333333333)
+                * (t3 * ::mpc_runtime::Scalar::sin(t76)
+                    + (t3 * ::mpc_runtime::Scalar::sin(t54)
+                        + S::constant(2.0) * (t67 + t67)));
         let t93: S = t53 + t54;
         [t86, t92, t93]
     }
@@ -270,15 +236,9 @@ impl Unicycle {
         x: &[S; 3usize],
         p: &[S; 0usize],
     ) -> [S; 2usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t5: S = ::mpc_runtime::Scalar::cos(t2);
-        let t7: S = ::mpc_runtime::Scalar::sin(t2);
-        let t95: S = t5 * <S as ::mpc_runtime::Scalar>::constant(0.2);
-        let t96: S = t0 + t95;
-        let t97: S = t7 * <S as ::mpc_runtime::Scalar>::constant(0.2);
-        let t98: S = t1 + t97;
+        let t2: S = x[2];
+        let t96: S = x[0] + ::mpc_runtime::Scalar::cos(t2) * S::constant(0.2);
+        let t98: S = x[1] + ::mpc_runtime::Scalar::sin(t2) * S::constant(0.2);
         [t96, t98]
     }
     ///The step and its Jacobian's 6 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
@@ -289,49 +249,28 @@ impl Unicycle {
         u: &[S; 2usize],
         p: &[S; 0usize],
     ) -> ([S; 3usize], [S; 6usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t3: S = u[0usize];
-        let t4: S = u[1usize];
+        let t2: S = x[2];
+        let t3: S = u[0];
+        let t4: S = u[1];
         let t5: S = ::mpc_runtime::Scalar::cos(t2);
-        let t6: S = t3 * t5;
         let t7: S = ::mpc_runtime::Scalar::sin(t2);
-        let t8: S = t3 * t7;
-        let t14: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.025);
+        let t14: S = t4 * S::constant(0.025);
         let t15: S = t2 + t14;
         let t16: S = ::mpc_runtime::Scalar::cos(t15);
         let t17: S = t3 * t16;
         let t18: S = ::mpc_runtime::Scalar::sin(t15);
         let t19: S = t3 * t18;
-        let t29: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.05);
+        let t29: S = t4 * S::constant(0.05);
         let t30: S = t2 + t29;
         let t31: S = ::mpc_runtime::Scalar::cos(t30);
-        let t32: S = t3 * t31;
         let t33: S = ::mpc_runtime::Scalar::sin(t30);
-        let t34: S = t3 * t33;
-        let t35: S = t17 + t17;
-        let t37: S = t35 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t38: S = t6 + t37;
-        let t39: S = t32 + t38;
-        let t41: S = t39 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333);
-        let t42: S = t0 + t41;
-        let t43: S = t19 + t19;
-        let t44: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t43;
-        let t45: S = t8 + t44;
-        let t46: S = t34 + t45;
-        let t47: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t46;
-        let t48: S = t1 + t47;
-        let t49: S = t4 + t4;
-        let t50: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t49;
-        let t51: S = t4 + t50;
-        let t52: S = t4 + t51;
-        let t53: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t52;
+        let t41: S = (t3 * t31 + (t3 * t5 + (t17 + t17) * S::constant(2.0)))
+            * S::constant(0.008333333333333333);
+        let t53: S = S::constant(0.008333333333333333)
+            * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
         let t54: S = t2 + t53;
         let t55: S = ::mpc_runtime::Scalar::cos(t54);
-        let t56: S = t3 * t55;
         let t57: S = ::mpc_runtime::Scalar::sin(t54);
-        let t58: S = t3 * t57;
         let t63: S = t14 + t54;
         let t64: S = ::mpc_runtime::Scalar::cos(t63);
         let t65: S = t3 * t64;
@@ -339,118 +278,52 @@ impl Unicycle {
         let t67: S = t3 * t66;
         let t76: S = t29 + t54;
         let t77: S = ::mpc_runtime::Scalar::cos(t76);
-        let t78: S = t3 * t77;
         let t79: S = ::mpc_runtime::Scalar::sin(t76);
-        let t80: S = t3 * t79;
-        let t81: S = t65 + t65;
-        let t82: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t81;
-        let t83: S = t56 + t82;
-        let t84: S = t78 + t83;
-        let t85: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t84;
-        let t86: S = t42 + t85;
-        let t87: S = t67 + t67;
-        let t88: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t87;
-        let t89: S = t58 + t88;
-        let t90: S = t80 + t89;
-        let t91: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t90;
-        let t92: S = t48 + t91;
+        let t85: S = S::constant(0.008333333333333333)
+            * (t3 * t77 + (t3 * t55 + S::constant(2.0) * (t65 + t65)));
+        let t86: S = x[0] + t41 + t85;
+        let t92: S = x[1]
+            + S::constant(0.008333333333333333)
+                * (t3 * t33 + (t3 * t7 + S::constant(2.0) * (t19 + t19)))
+            + S::constant(0.008333333333333333)
+                * (t3 * t79 + (t3 * t57 + S::constant(2.0) * (t67 + t67)));
         let t93: S = t53 + t54;
-        let t101: S = -t7;
-        let t102: S = t3 * t101;
         let t104: S = -t18;
         let t105: S = t3 * t104;
         let t108: S = -t33;
-        let t109: S = t3 * t108;
-        let t110: S = t105 + t105;
-        let t111: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t110;
-        let t112: S = t102 + t111;
-        let t113: S = t109 + t112;
-        let t114: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t113;
         let t115: S = -t57;
-        let t116: S = t3 * t115;
         let t120: S = -t66;
         let t121: S = t3 * t120;
         let t128: S = -t79;
-        let t129: S = t3 * t128;
-        let t130: S = t121 + t121;
-        let t131: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t130;
-        let t132: S = t116 + t131;
-        let t133: S = t129 + t132;
-        let t134: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t133;
-        let t135: S = t114 + t134;
+        let t135: S = S::constant(0.008333333333333333)
+            * (t3 * t108 + (t3 * -t7 + S::constant(2.0) * (t105 + t105)))
+            + S::constant(0.008333333333333333)
+                * (t3 * t128 + (t3 * t115 + S::constant(2.0) * (t121 + t121)));
         let t136: S = t41 + t85;
-        let t139: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t16;
-        let t143: S = t16 + t16;
-        let t144: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t143;
-        let t145: S = t5 + t144;
-        let t146: S = t31 + t145;
-        let t147: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t146;
-        let t148: S = t18 + t18;
-        let t149: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t148;
-        let t150: S = t7 + t149;
-        let t151: S = t33 + t150;
-        let t152: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t151;
-        let t165: S = t64 + t64;
-        let t166: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t165;
-        let t167: S = t55 + t166;
-        let t168: S = t77 + t167;
-        let t169: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t168;
-        let t170: S = t147 + t169;
-        let t171: S = t66 + t66;
-        let t172: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t171;
-        let t173: S = t57 + t172;
-        let t174: S = t79 + t173;
-        let t175: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t174;
-        let t176: S = t152 + t175;
-        let t177: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t104;
-        let t178: S = t3 * t177;
-        let t179: S = t3 * t139;
-        let t184: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t108;
-        let t185: S = t3 * t184;
-        let t186: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t31;
-        let t187: S = t3 * t186;
-        let t188: S = t178 + t178;
-        let t189: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t188;
-        let t190: S = t185 + t189;
-        let t191: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t190;
-        let t192: S = t179 + t179;
-        let t193: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t192;
-        let t194: S = t187 + t193;
-        let t195: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t194;
-        let t199: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t115;
-        let t200: S = t3 * t199;
-        let t201: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t55;
-        let t202: S = t3 * t201;
-        let t208: S = t120 * <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001);
-        let t209: S = t3 * t208;
-        let t210: S = t64 * <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001);
-        let t211: S = t3 * t210;
-        let t221: S = t128 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t222: S = t3 * t221;
-        let t223: S = t77 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t224: S = t3 * t223;
-        let t225: S = t209 + t209;
-        let t226: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t225;
-        let t227: S = t200 + t226;
-        let t228: S = t222 + t227;
-        let t229: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t228;
-        let t230: S = t191 + t229;
-        let t231: S = t211 + t211;
-        let t232: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t231;
-        let t233: S = t202 + t232;
-        let t234: S = t224 + t233;
-        let t235: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t234;
-        let t236: S = t195 + t235;
+        let t170: S = S::constant(0.008333333333333333)
+            * (t31 + (t5 + S::constant(2.0) * (t16 + t16)))
+            + S::constant(0.008333333333333333)
+                * (t77 + (t55 + S::constant(2.0) * (t64 + t64)));
+        let t176: S = S::constant(0.008333333333333333)
+            * (t33 + (t7 + S::constant(2.0) * (t18 + t18)))
+            + S::constant(0.008333333333333333)
+                * (t79 + (t57 + S::constant(2.0) * (t66 + t66)));
+        let t178: S = t3 * (S::constant(0.025) * t104);
+        let t179: S = t3 * (S::constant(0.025) * t16);
+        let t209: S = t3 * (t120 * S::constant(0.07500000000000001));
+        let t211: S = t3 * (t64 * S::constant(0.07500000000000001));
+        let t230: S = S::constant(0.008333333333333333)
+            * (t3 * (S::constant(0.05) * t108) + S::constant(2.0) * (t178 + t178))
+            + S::constant(0.008333333333333333)
+                * (t3 * (t128 * S::constant(0.1))
+                    + (t3 * (S::constant(0.05) * t115)
+                        + S::constant(2.0) * (t209 + t209)));
+        let t236: S = S::constant(0.008333333333333333)
+            * (t3 * (S::constant(0.05) * t31) + S::constant(2.0) * (t179 + t179))
+            + S::constant(0.008333333333333333)
+                * (t3 * (t77 * S::constant(0.1))
+                    + (t3 * (S::constant(0.05) * t55)
+                        + S::constant(2.0) * (t211 + t211)));
         ([t86, t92, t93], [t135, t136, t170, t230, t176, t236])
     }
     ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states.
@@ -460,17 +333,12 @@ impl Unicycle {
         x: &[S; 3usize],
         p: &[S; 0usize],
     ) -> ([S; 3usize], [S; 2usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t5: S = ::mpc_runtime::Scalar::cos(t2);
+        let t2: S = x[2];
         let t7: S = ::mpc_runtime::Scalar::sin(t2);
-        let t95: S = t5 * <S as ::mpc_runtime::Scalar>::constant(0.2);
-        let t96: S = t0 + t95;
-        let t97: S = t7 * <S as ::mpc_runtime::Scalar>::constant(0.2);
-        let t98: S = t1 + t97;
-        let t101: S = -t7;
-        let t237: S = <S as ::mpc_runtime::Scalar>::constant(0.2) * t101;
+        let t95: S = ::mpc_runtime::Scalar::cos(t2) * S::constant(0.2);
+        let t96: S = x[0] + t95;
+        let t98: S = x[1] + t7 * S::constant(0.2);
+        let t237: S = S::constant(0.2) * -t7;
         ([t96, t98, t2], [t237, t95])
     }
     /// The observed quantities alone (what the objective needs).
@@ -480,15 +348,9 @@ impl Unicycle {
         x: &[S; 3usize],
         p: &[S; 0usize],
     ) -> [S; 3usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t5: S = ::mpc_runtime::Scalar::cos(t2);
-        let t7: S = ::mpc_runtime::Scalar::sin(t2);
-        let t95: S = t5 * <S as ::mpc_runtime::Scalar>::constant(0.2);
-        let t96: S = t0 + t95;
-        let t97: S = t7 * <S as ::mpc_runtime::Scalar>::constant(0.2);
-        let t98: S = t1 + t97;
+        let t2: S = x[2];
+        let t96: S = x[0] + ::mpc_runtime::Scalar::cos(t2) * S::constant(0.2);
+        let t98: S = x[1] + ::mpc_runtime::Scalar::sin(t2) * S::constant(0.2);
         [t96, t98, t2]
     }
 }
@@ -631,11 +493,11 @@ for UnicycleKernels<T> {
             finite_model = finite_model & finite(&next) & finite(&obs)
                 & finite(&obs_jac);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let e = obs[2usize] - reference.track[k][2usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(0.5) * e * e;
+            cost += T::constant(0.5) * e * e;
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             self.xbar[k + 1] = next;
@@ -644,17 +506,13 @@ for UnicycleKernels<T> {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
         }
         for j in 0..3usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
         }
         if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -671,2407 +529,869 @@ for UnicycleKernels<T> {
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         {
-            let c0: T = moves[0usize][0usize];
-            let c1: T = moves[0usize][1usize];
-            let c2: T = moves[1usize][0usize];
-            let c3: T = moves[1usize][1usize];
-            let c4: T = moves[2usize][0usize];
-            let c5: T = moves[2usize][1usize];
-            let c6: T = uref[0usize];
-            let c7: T = uref[1usize];
-            let c8: T = uprev[0usize];
-            let c9: T = uprev[1usize];
-            let c13: T = c6 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c15: T = c8 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c16: T = c13 + c15;
-            let c17: T = c7 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c18: T = c9 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c19: T = c17 + c18;
-            let c21: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.4);
-            let c22: T = c16 + c21;
-            let c23: T = c2 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c24: T = c22 + c23;
-            let c25: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.4);
-            let c26: T = c19 + c25;
-            let c27: T = c3 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c28: T = c26 + c27;
-            let c29: T = c0 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c30: T = c13 + c29;
-            let c31: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.4);
-            let c32: T = c30 + c31;
-            let c33: T = c4 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c34: T = c32 + c33;
-            let c35: T = c1 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c36: T = c17 + c35;
-            let c37: T = c3 * <T as ::mpc_runtime::Scalar>::constant(0.4);
-            let c38: T = c36 + c37;
-            let c39: T = c5 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c40: T = c38 + c39;
-            let c41: T = c13 + c23;
-            let c42: T = c4
-                * <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004);
-            let c43: T = c41 + c42;
-            let c44: T = c17 + c27;
-            let c45: T = c5
-                * <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004);
-            let c46: T = c44 + c45;
-            let c50: T = self.jac[0usize][2usize];
-            let c51: T = self.jac[0usize][3usize];
-            let c52: T = self.jac[0usize][4usize];
-            let c53: T = self.jac[0usize][5usize];
-            let c55: T = self.obs[0usize][0usize];
-            let c56: T = self.obs[0usize][1usize];
-            let c57: T = self.obs[0usize][2usize];
-            let c58: T = self.obs_jac[0usize][0usize];
-            let c59: T = self.obs_jac[0usize][1usize];
-            let c60: T = reference.track[0usize][0usize];
-            let c61: T = reference.track[0usize][1usize];
-            let c62: T = reference.track[0usize][2usize];
-            let c63: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c58;
-            let c64: T = c51 + c63;
-            let c69: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c59;
-            let c70: T = c53 + c69;
-            let c77: T = c55 - c60;
-            let c79: T = c50 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-            let c80: T = c77 * c79;
-            let c81: T = c24 + c80;
+            let c0: T = moves[0][0];
+            let c1: T = moves[0][1];
+            let c2: T = moves[1][0];
+            let c3: T = moves[1][1];
+            let c4: T = moves[2][0];
+            let c5: T = moves[2][1];
+            let c13: T = uref[0] * T::constant(-0.2);
+            let c17: T = uref[1] * T::constant(-0.2);
+            let c23: T = c2 * T::constant(-0.1);
+            let c27: T = c3 * T::constant(-0.1);
+            let c50: T = self.jac[0][2];
+            let c51: T = self.jac[0][3];
+            let c52: T = self.jac[0][4];
+            let c53: T = self.jac[0][5];
+            let c64: T = c51 + T::constant(0.1) * self.obs_jac[0][0];
+            let c70: T = c53 + T::constant(0.1) * self.obs_jac[0][1];
+            let c77: T = self.obs[0][0] - reference.track[0][0];
+            let c79: T = c50 * T::constant(20.0);
             let c82: T = c50 * c79;
-            let c83: T = <T as ::mpc_runtime::Scalar>::constant(0.4) + c82;
-            let c84: T = c64 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-            let c85: T = c77 * c84;
-            let c86: T = c28 + c85;
-            let c87: T = c50 * c84;
-            let c88: T = c64 * c84;
-            let c89: T = <T as ::mpc_runtime::Scalar>::constant(0.4) + c88;
-            let c90: T = c56 - c61;
-            let c91: T = c52 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-            let c92: T = c90 * c91;
-            let c93: T = c81 + c92;
+            let c84: T = c64 * T::constant(20.0);
+            let c90: T = self.obs[0][1] - reference.track[0][1];
+            let c91: T = c52 * T::constant(20.0);
             let c94: T = c52 * c91;
-            let c95: T = c83 + c94;
-            let c96: T = c70 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-            let c97: T = c90 * c96;
-            let c98: T = c86 + c97;
-            let c99: T = c52 * c96;
-            let c100: T = c87 + c99;
-            let c101: T = c70 * c96;
-            let c102: T = c89 + c101;
-            let c103: T = c57 - c62;
-            let c104: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c103;
-            let c105: T = c98 + c104;
-            let c107: T = c102
-                + <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002);
-            let c108: T = self.jac[1usize][0usize];
-            let c109: T = self.jac[1usize][1usize];
-            let c110: T = self.jac[1usize][2usize];
-            let c111: T = self.jac[1usize][3usize];
-            let c112: T = self.jac[1usize][4usize];
-            let c113: T = self.jac[1usize][5usize];
-            let c114: T = self.obs[1usize][0usize];
-            let c115: T = self.obs[1usize][1usize];
-            let c116: T = self.obs[1usize][2usize];
-            let c117: T = self.obs_jac[1usize][0usize];
-            let c118: T = self.obs_jac[1usize][1usize];
-            let c119: T = reference.track[1usize][0usize];
-            let c120: T = reference.track[1usize][1usize];
-            let c121: T = reference.track[1usize][2usize];
-            let c122: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c108;
-            let c123: T = c51 + c122;
-            let c124: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c109;
-            let c125: T = c53 + c124;
-            let c126: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c117;
+            let c96: T = c70 * T::constant(20.0);
+            let c110: T = self.jac[1][2];
+            let c111: T = self.jac[1][3];
+            let c112: T = self.jac[1][4];
+            let c113: T = self.jac[1][5];
+            let c123: T = c51 + T::constant(0.1) * self.jac[1][0];
+            let c125: T = c53 + T::constant(0.1) * self.jac[1][1];
+            let c126: T = T::constant(0.1) * self.obs_jac[1][0];
             let c127: T = c123 + c126;
             let c128: T = c111 + c126;
-            let c136: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c118;
+            let c136: T = T::constant(0.1) * self.obs_jac[1][1];
             let c137: T = c125 + c136;
             let c138: T = c113 + c136;
-            let c149: T = c114 - c119;
-            let c150: T = c79 * c149;
-            let c151: T = c93 + c150;
-            let c152: T = c82 + c95;
-            let c153: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c127;
-            let c154: T = c149 * c153;
-            let c155: T = c105 + c154;
-            let c156: T = c50 * c153;
-            let c157: T = c100 + c156;
-            let c158: T = c127 * c153;
-            let c159: T = c107 + c158;
-            let c160: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c110;
-            let c161: T = c149 * c160;
-            let c162: T = c34 + c161;
+            let c149: T = self.obs[1][0] - reference.track[1][0];
+            let c153: T = T::constant(20.0) * c127;
+            let c160: T = T::constant(20.0) * c110;
             let c163: T = c50 * c160;
-            let c164: T = <T as ::mpc_runtime::Scalar>::constant(-0.1) + c163;
-            let c165: T = c127 * c160;
             let c166: T = c110 * c160;
-            let c167: T = <T as ::mpc_runtime::Scalar>::constant(0.4) + c166;
-            let c168: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c128;
-            let c169: T = c149 * c168;
-            let c170: T = c40 + c169;
-            let c171: T = c50 * c168;
-            let c172: T = c127 * c168;
-            let c173: T = <T as ::mpc_runtime::Scalar>::constant(-0.1) + c172;
-            let c174: T = c110 * c168;
-            let c175: T = c128 * c168;
-            let c176: T = <T as ::mpc_runtime::Scalar>::constant(0.4) + c175;
-            let c177: T = c115 - c120;
-            let c178: T = c91 * c177;
-            let c179: T = c151 + c178;
-            let c180: T = c94 + c152;
-            let c181: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c137;
-            let c182: T = c177 * c181;
-            let c183: T = c155 + c182;
-            let c184: T = c52 * c181;
-            let c185: T = c157 + c184;
-            let c186: T = c137 * c181;
-            let c187: T = c159 + c186;
-            let c188: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c112;
-            let c189: T = c177 * c188;
-            let c190: T = c162 + c189;
+            let c168: T = T::constant(20.0) * c128;
+            let c177: T = self.obs[1][1] - reference.track[1][1];
+            let c181: T = T::constant(20.0) * c137;
+            let c188: T = T::constant(20.0) * c112;
             let c191: T = c52 * c188;
-            let c192: T = c164 + c191;
-            let c193: T = c137 * c188;
-            let c194: T = c165 + c193;
             let c195: T = c112 * c188;
-            let c196: T = c167 + c195;
-            let c197: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c138;
-            let c198: T = c177 * c197;
-            let c199: T = c170 + c198;
-            let c200: T = c52 * c197;
-            let c201: T = c171 + c200;
-            let c202: T = c137 * c197;
-            let c203: T = c173 + c202;
-            let c204: T = c112 * c197;
-            let c205: T = c174 + c204;
-            let c206: T = c138 * c197;
-            let c207: T = c176 + c206;
-            let c208: T = c116 - c121;
-            let c209: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c208;
-            let c210: T = c183 + c209;
-            let c211: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c187;
-            let c212: T = c199 + c209;
-            let c213: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c203;
-            let c214: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c207;
-            let c215: T = self.jac[2usize][0usize];
-            let c216: T = self.jac[2usize][1usize];
-            let c217: T = self.jac[2usize][2usize];
-            let c218: T = self.jac[2usize][3usize];
-            let c219: T = self.jac[2usize][4usize];
-            let c220: T = self.jac[2usize][5usize];
-            let c221: T = self.obs[2usize][0usize];
-            let c222: T = self.obs[2usize][1usize];
-            let c223: T = self.obs[2usize][2usize];
-            let c224: T = self.obs_jac[2usize][0usize];
-            let c225: T = self.obs_jac[2usize][1usize];
-            let c226: T = reference.track[2usize][0usize];
-            let c227: T = reference.track[2usize][1usize];
-            let c228: T = reference.track[2usize][2usize];
-            let c229: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c215;
+            let c197: T = T::constant(20.0) * c138;
+            let c209: T = T::constant(0.1) * (self.obs[1][2] - reference.track[1][2]);
+            let c217: T = self.jac[2][2];
+            let c218: T = self.jac[2][3];
+            let c219: T = self.jac[2][4];
+            let c220: T = self.jac[2][5];
+            let c229: T = T::constant(0.1) * self.jac[2][0];
             let c230: T = c123 + c229;
             let c231: T = c111 + c229;
-            let c232: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c216;
+            let c232: T = T::constant(0.1) * self.jac[2][1];
             let c233: T = c125 + c232;
             let c234: T = c113 + c232;
-            let c235: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c224;
+            let c235: T = T::constant(0.1) * self.obs_jac[2][0];
             let c236: T = c230 + c235;
             let c237: T = c231 + c235;
             let c238: T = c218 + c235;
-            let c249: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c225;
+            let c249: T = T::constant(0.1) * self.obs_jac[2][1];
             let c250: T = c233 + c249;
             let c251: T = c234 + c249;
             let c252: T = c220 + c249;
-            let c267: T = c221 - c226;
-            let c268: T = c79 * c267;
-            let c269: T = c179 + c268;
-            let c270: T = c82 + c180;
-            let c271: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c236;
-            let c272: T = c267 * c271;
-            let c273: T = c210 + c272;
-            let c274: T = c50 * c271;
-            let c275: T = c185 + c274;
-            let c276: T = c236 * c271;
-            let c277: T = c211 + c276;
-            let c278: T = c160 * c267;
-            let c279: T = c190 + c278;
-            let c280: T = c163 + c192;
-            let c281: T = c160 * c236;
-            let c282: T = c194 + c281;
-            let c283: T = c166 + c196;
-            let c284: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c237;
-            let c285: T = c267 * c284;
-            let c286: T = c212 + c285;
-            let c287: T = c50 * c284;
-            let c288: T = c201 + c287;
-            let c289: T = c236 * c284;
-            let c290: T = c213 + c289;
-            let c291: T = c110 * c284;
-            let c292: T = c205 + c291;
-            let c293: T = c237 * c284;
-            let c294: T = c214 + c293;
-            let c295: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c217;
-            let c296: T = c267 * c295;
-            let c297: T = c43 + c296;
-            let c298: T = c50 * c295;
-            let c299: T = c236 * c295;
-            let c300: T = c110 * c295;
-            let c301: T = <T as ::mpc_runtime::Scalar>::constant(-0.1) + c300;
-            let c302: T = c237 * c295;
-            let c303: T = c217 * c295;
-            let c304: T = <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004)
-                + c303;
-            let c305: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c238;
-            let c306: T = c267 * c305;
-            let c307: T = c46 + c306;
-            let c308: T = c50 * c305;
-            let c309: T = c236 * c305;
-            let c310: T = c110 * c305;
-            let c311: T = c237 * c305;
-            let c312: T = <T as ::mpc_runtime::Scalar>::constant(-0.1) + c311;
-            let c313: T = c217 * c305;
-            let c314: T = c238 * c305;
-            let c315: T = <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004)
-                + c314;
-            let c316: T = c222 - c227;
-            let c317: T = c91 * c316;
-            let c318: T = c269 + c317;
-            let c319: T = c94 + c270;
-            let c320: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c250;
-            let c321: T = c316 * c320;
-            let c322: T = c273 + c321;
-            let c323: T = c52 * c320;
-            let c324: T = c275 + c323;
-            let c325: T = c250 * c320;
-            let c326: T = c277 + c325;
-            let c327: T = c188 * c316;
-            let c328: T = c279 + c327;
-            let c329: T = c191 + c280;
-            let c330: T = c188 * c250;
-            let c331: T = c282 + c330;
-            let c332: T = c195 + c283;
-            let c333: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c251;
-            let c334: T = c316 * c333;
-            let c335: T = c286 + c334;
-            let c336: T = c52 * c333;
-            let c337: T = c288 + c336;
-            let c338: T = c250 * c333;
-            let c339: T = c290 + c338;
-            let c340: T = c112 * c333;
-            let c341: T = c292 + c340;
-            let c342: T = c251 * c333;
-            let c343: T = c294 + c342;
-            let c344: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c219;
-            let c345: T = c316 * c344;
-            let c346: T = c297 + c345;
-            let c347: T = c52 * c344;
-            let c348: T = c298 + c347;
-            let c349: T = c250 * c344;
-            let c350: T = c299 + c349;
-            let c351: T = c112 * c344;
-            let c352: T = c301 + c351;
-            let c353: T = c251 * c344;
-            let c354: T = c302 + c353;
-            let c355: T = c219 * c344;
-            let c356: T = c304 + c355;
-            let c357: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c252;
-            let c358: T = c316 * c357;
-            let c359: T = c307 + c358;
-            let c360: T = c52 * c357;
-            let c361: T = c308 + c360;
-            let c362: T = c250 * c357;
-            let c363: T = c309 + c362;
-            let c364: T = c112 * c357;
-            let c365: T = c310 + c364;
-            let c366: T = c251 * c357;
-            let c367: T = c312 + c366;
-            let c368: T = c219 * c357;
-            let c369: T = c313 + c368;
-            let c370: T = c252 * c357;
-            let c371: T = c315 + c370;
-            let c372: T = c223 - c228;
-            let c373: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c372;
-            let c374: T = c322 + c373;
-            let c375: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c326;
-            let c376: T = c335 + c373;
-            let c377: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c339;
-            let c378: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c343;
-            let c379: T = c359 + c373;
-            let c380: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c363;
-            let c381: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c367;
-            let c382: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c371;
-            let c383: T = self.jac[3usize][0usize];
-            let c384: T = self.jac[3usize][1usize];
-            let c385: T = self.jac[3usize][2usize];
-            let c386: T = self.jac[3usize][3usize];
-            let c387: T = self.jac[3usize][4usize];
-            let c388: T = self.jac[3usize][5usize];
-            let c389: T = self.obs[3usize][0usize];
-            let c390: T = self.obs[3usize][1usize];
-            let c391: T = self.obs[3usize][2usize];
-            let c392: T = self.obs_jac[3usize][0usize];
-            let c393: T = self.obs_jac[3usize][1usize];
-            let c394: T = reference.track[3usize][0usize];
-            let c395: T = reference.track[3usize][1usize];
-            let c396: T = reference.track[3usize][2usize];
-            let c397: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c383;
+            let c267: T = self.obs[2][0] - reference.track[2][0];
+            let c271: T = T::constant(20.0) * c236;
+            let c284: T = T::constant(20.0) * c237;
+            let c295: T = T::constant(20.0) * c217;
+            let c305: T = T::constant(20.0) * c238;
+            let c316: T = self.obs[2][1] - reference.track[2][1];
+            let c320: T = T::constant(20.0) * c250;
+            let c333: T = T::constant(20.0) * c251;
+            let c344: T = T::constant(20.0) * c219;
+            let c357: T = T::constant(20.0) * c252;
+            let c373: T = T::constant(0.1) * (self.obs[2][2] - reference.track[2][2]);
+            let c392: T = self.obs_jac[3][0];
+            let c393: T = self.obs_jac[3][1];
+            let c397: T = T::constant(0.1) * self.jac[3][0];
             let c398: T = c230 + c397;
             let c399: T = c231 + c397;
-            let c400: T = c217 + c385;
-            let c401: T = c218 + c397;
-            let c402: T = c386 + c401;
-            let c403: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c384;
+            let c400: T = c217 + self.jac[3][2];
+            let c402: T = self.jac[3][3] + (c218 + c397);
+            let c403: T = T::constant(0.1) * self.jac[3][1];
             let c404: T = c233 + c403;
             let c405: T = c234 + c403;
-            let c406: T = c219 + c387;
-            let c407: T = c220 + c403;
-            let c408: T = c388 + c407;
-            let c410: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c392;
+            let c406: T = c219 + self.jac[3][4];
+            let c408: T = self.jac[3][5] + (c220 + c403);
+            let c410: T = T::constant(0.1) * c392;
             let c411: T = c398 + c410;
             let c412: T = c399 + c410;
-            let c413: T = c392 * <T as ::mpc_runtime::Scalar>::constant(0.2);
-            let c414: T = c402 + c413;
-            let c425: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c393;
+            let c414: T = c402 + c392 * T::constant(0.2);
+            let c425: T = T::constant(0.1) * c393;
             let c426: T = c404 + c425;
             let c427: T = c405 + c425;
-            let c428: T = c393 * <T as ::mpc_runtime::Scalar>::constant(0.2);
-            let c429: T = c408 + c428;
-            let c444: T = c389 - c394;
-            let c445: T = c79 * c444;
-            let c446: T = c318 + c445;
-            let c447: T = c82 + c319;
-            let c448: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c411;
-            let c449: T = c444 * c448;
-            let c450: T = c374 + c449;
-            let c451: T = c50 * c448;
-            let c452: T = c324 + c451;
-            let c453: T = c411 * c448;
-            let c454: T = c375 + c453;
-            let c455: T = c160 * c444;
-            let c456: T = c328 + c455;
-            let c457: T = c163 + c329;
-            let c458: T = c160 * c411;
-            let c459: T = c331 + c458;
-            let c460: T = c166 + c332;
-            let c461: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c412;
-            let c462: T = c444 * c461;
-            let c463: T = c376 + c462;
-            let c464: T = c50 * c461;
-            let c465: T = c337 + c464;
-            let c466: T = c411 * c461;
-            let c467: T = c377 + c466;
-            let c468: T = c110 * c461;
-            let c469: T = c341 + c468;
-            let c470: T = c412 * c461;
-            let c471: T = c378 + c470;
-            let c472: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c400;
-            let c473: T = c444 * c472;
-            let c474: T = c346 + c473;
-            let c475: T = c50 * c472;
-            let c476: T = c348 + c475;
-            let c477: T = c411 * c472;
-            let c478: T = c350 + c477;
-            let c479: T = c110 * c472;
-            let c480: T = c352 + c479;
-            let c481: T = c412 * c472;
-            let c482: T = c354 + c481;
-            let c483: T = c400 * c472;
-            let c484: T = c356 + c483;
-            let c485: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c414;
-            let c486: T = c444 * c485;
-            let c487: T = c379 + c486;
-            let c488: T = c50 * c485;
-            let c489: T = c361 + c488;
-            let c490: T = c411 * c485;
-            let c491: T = c380 + c490;
-            let c492: T = c110 * c485;
-            let c493: T = c365 + c492;
-            let c494: T = c412 * c485;
-            let c495: T = c381 + c494;
-            let c496: T = c400 * c485;
-            let c497: T = c369 + c496;
-            let c498: T = c414 * c485;
-            let c499: T = c382 + c498;
-            let c500: T = c390 - c395;
-            let c501: T = c91 * c500;
-            let c502: T = c446 + c501;
-            let c503: T = c94 + c447;
-            let c504: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c426;
-            let c505: T = c500 * c504;
-            let c506: T = c450 + c505;
-            let c507: T = c52 * c504;
-            let c508: T = c452 + c507;
-            let c509: T = c426 * c504;
-            let c510: T = c454 + c509;
-            let c511: T = c188 * c500;
-            let c512: T = c456 + c511;
-            let c513: T = c191 + c457;
-            let c514: T = c188 * c426;
-            let c515: T = c459 + c514;
-            let c516: T = c195 + c460;
-            let c517: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c427;
-            let c518: T = c500 * c517;
-            let c519: T = c463 + c518;
-            let c520: T = c52 * c517;
-            let c521: T = c465 + c520;
-            let c522: T = c426 * c517;
-            let c523: T = c467 + c522;
-            let c524: T = c112 * c517;
-            let c525: T = c469 + c524;
-            let c526: T = c427 * c517;
-            let c527: T = c471 + c526;
-            let c528: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c406;
-            let c529: T = c500 * c528;
-            let c530: T = c474 + c529;
-            let c531: T = c52 * c528;
-            let c532: T = c476 + c531;
-            let c533: T = c426 * c528;
-            let c534: T = c478 + c533;
-            let c535: T = c112 * c528;
-            let c536: T = c480 + c535;
-            let c537: T = c427 * c528;
-            let c538: T = c482 + c537;
-            let c539: T = c406 * c528;
-            let c540: T = c484 + c539;
-            let c541: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c429;
-            let c542: T = c500 * c541;
-            let c543: T = c487 + c542;
-            let c544: T = c52 * c541;
-            let c545: T = c489 + c544;
-            let c546: T = c426 * c541;
-            let c547: T = c491 + c546;
-            let c548: T = c112 * c541;
-            let c549: T = c493 + c548;
-            let c550: T = c427 * c541;
-            let c551: T = c495 + c550;
-            let c552: T = c406 * c541;
-            let c553: T = c497 + c552;
-            let c554: T = c429 * c541;
-            let c555: T = c499 + c554;
-            let c556: T = c391 - c396;
-            let c557: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c556;
-            let c558: T = c506 + c557;
-            let c559: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c510;
-            let c560: T = c519 + c557;
-            let c561: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c523;
-            let c562: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c527;
-            let c563: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c556;
-            let c564: T = c543 + c563;
-            let c566: T = c547
-                + <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004);
-            let c567: T = c551
-                + <T as ::mpc_runtime::Scalar>::constant(0.020000000000000004);
-            let c569: T = c555
-                + <T as ::mpc_runtime::Scalar>::constant(0.04000000000000001);
-            let c570: T = self.jac[4usize][0usize];
-            let c571: T = self.jac[4usize][1usize];
-            let c572: T = self.jac[4usize][2usize];
-            let c573: T = self.jac[4usize][3usize];
-            let c574: T = self.jac[4usize][4usize];
-            let c575: T = self.jac[4usize][5usize];
-            let c576: T = self.obs[4usize][0usize];
-            let c577: T = self.obs[4usize][1usize];
-            let c578: T = self.obs[4usize][2usize];
-            let c579: T = self.obs_jac[4usize][0usize];
-            let c580: T = self.obs_jac[4usize][1usize];
-            let c581: T = reference.track[4usize][0usize];
-            let c582: T = reference.track[4usize][1usize];
-            let c583: T = reference.track[4usize][2usize];
-            let c584: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c570;
+            let c429: T = c408 + c393 * T::constant(0.2);
+            let c444: T = self.obs[3][0] - reference.track[3][0];
+            let c448: T = T::constant(20.0) * c411;
+            let c461: T = T::constant(20.0) * c412;
+            let c472: T = T::constant(20.0) * c400;
+            let c485: T = T::constant(20.0) * c414;
+            let c500: T = self.obs[3][1] - reference.track[3][1];
+            let c504: T = T::constant(20.0) * c426;
+            let c517: T = T::constant(20.0) * c427;
+            let c528: T = T::constant(20.0) * c406;
+            let c541: T = T::constant(20.0) * c429;
+            let c556: T = self.obs[3][2] - reference.track[3][2];
+            let c557: T = T::constant(0.1) * c556;
+            let c570: T = self.jac[4][0];
+            let c571: T = self.jac[4][1];
+            let c579: T = self.obs_jac[4][0];
+            let c580: T = self.obs_jac[4][1];
+            let c584: T = T::constant(0.1) * c570;
             let c585: T = c398 + c584;
             let c586: T = c399 + c584;
-            let c587: T = c400 + c572;
-            let c588: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c570;
-            let c589: T = c402 + c588;
-            let c590: T = c573 + c589;
-            let c591: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c571;
+            let c587: T = c400 + self.jac[4][2];
+            let c590: T = self.jac[4][3] + (c402 + T::constant(0.2) * c570);
+            let c591: T = T::constant(0.1) * c571;
             let c592: T = c404 + c591;
             let c593: T = c405 + c591;
-            let c594: T = c406 + c574;
-            let c595: T = <T as ::mpc_runtime::Scalar>::constant(0.2) * c571;
-            let c596: T = c408 + c595;
-            let c597: T = c575 + c596;
-            let c598: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c579;
+            let c594: T = c406 + self.jac[4][4];
+            let c597: T = self.jac[4][5] + (c408 + T::constant(0.2) * c571);
+            let c598: T = T::constant(0.1) * c579;
             let c599: T = c585 + c598;
             let c600: T = c586 + c598;
-            let c601: T = <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004)
-                * c579;
-            let c602: T = c590 + c601;
-            let c613: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c580;
+            let c602: T = c590 + T::constant(0.30000000000000004) * c579;
+            let c613: T = T::constant(0.1) * c580;
             let c614: T = c592 + c613;
             let c615: T = c593 + c613;
-            let c616: T = <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004)
-                * c580;
-            let c617: T = c597 + c616;
-            let c631: T = c576 - c581;
-            let c632: T = c79 * c631;
-            let c633: T = c502 + c632;
-            let c634: T = c82 + c503;
-            let c635: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c599;
-            let c636: T = c631 * c635;
-            let c637: T = c558 + c636;
-            let c638: T = c50 * c635;
-            let c639: T = c508 + c638;
-            let c640: T = c599 * c635;
-            let c641: T = c559 + c640;
-            let c642: T = c160 * c631;
-            let c643: T = c512 + c642;
-            let c644: T = c163 + c513;
-            let c645: T = c160 * c599;
-            let c646: T = c515 + c645;
-            let c647: T = c166 + c516;
-            let c648: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c600;
-            let c649: T = c631 * c648;
-            let c650: T = c560 + c649;
-            let c651: T = c50 * c648;
-            let c652: T = c521 + c651;
-            let c653: T = c599 * c648;
-            let c654: T = c561 + c653;
-            let c655: T = c110 * c648;
-            let c656: T = c525 + c655;
-            let c657: T = c600 * c648;
-            let c658: T = c562 + c657;
-            let c659: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c587;
-            let c660: T = c631 * c659;
-            let c661: T = c530 + c660;
-            let c662: T = c50 * c659;
-            let c663: T = c532 + c662;
-            let c664: T = c599 * c659;
-            let c665: T = c534 + c664;
-            let c666: T = c110 * c659;
-            let c667: T = c536 + c666;
-            let c668: T = c600 * c659;
-            let c669: T = c538 + c668;
-            let c670: T = c587 * c659;
-            let c671: T = c540 + c670;
-            let c672: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c602;
-            let c673: T = c631 * c672;
-            let c674: T = c564 + c673;
-            let c675: T = c50 * c672;
-            let c676: T = c545 + c675;
-            let c677: T = c599 * c672;
-            let c678: T = c566 + c677;
-            let c679: T = c110 * c672;
-            let c680: T = c549 + c679;
-            let c681: T = c600 * c672;
-            let c682: T = c567 + c681;
-            let c683: T = c587 * c672;
-            let c684: T = c553 + c683;
-            let c685: T = c602 * c672;
-            let c686: T = c569 + c685;
-            let c687: T = c577 - c582;
-            let c688: T = c91 * c687;
-            let c689: T = c633 + c688;
-            let c690: T = c94 + c634;
-            let c691: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c614;
-            let c692: T = c687 * c691;
-            let c693: T = c637 + c692;
-            let c694: T = c52 * c691;
-            let c695: T = c639 + c694;
-            let c696: T = c614 * c691;
-            let c697: T = c641 + c696;
-            let c698: T = c188 * c687;
-            let c699: T = c643 + c698;
-            let c700: T = c191 + c644;
-            let c701: T = c188 * c614;
-            let c702: T = c646 + c701;
-            let c703: T = c195 + c647;
-            let c704: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c615;
-            let c705: T = c687 * c704;
-            let c706: T = c650 + c705;
-            let c707: T = c52 * c704;
-            let c708: T = c652 + c707;
-            let c709: T = c614 * c704;
-            let c710: T = c654 + c709;
-            let c711: T = c112 * c704;
-            let c712: T = c656 + c711;
-            let c713: T = c615 * c704;
-            let c714: T = c658 + c713;
-            let c715: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c594;
-            let c716: T = c687 * c715;
-            let c717: T = c661 + c716;
-            let c718: T = c52 * c715;
-            let c719: T = c663 + c718;
-            let c720: T = c614 * c715;
-            let c721: T = c665 + c720;
-            let c722: T = c112 * c715;
-            let c723: T = c667 + c722;
-            let c724: T = c615 * c715;
-            let c725: T = c669 + c724;
-            let c726: T = c594 * c715;
-            let c727: T = c671 + c726;
-            let c728: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c617;
-            let c729: T = c687 * c728;
-            let c730: T = c674 + c729;
-            let c731: T = c52 * c728;
-            let c732: T = c676 + c731;
-            let c733: T = c614 * c728;
-            let c734: T = c678 + c733;
-            let c735: T = c112 * c728;
-            let c736: T = c680 + c735;
-            let c737: T = c615 * c728;
-            let c738: T = c682 + c737;
-            let c739: T = c594 * c728;
-            let c740: T = c684 + c739;
-            let c741: T = c617 * c728;
-            let c742: T = c686 + c741;
-            let c743: T = c578 - c583;
-            let c744: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c743;
-            let c745: T = c693 + c744;
-            let c746: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c697;
-            let c747: T = c706 + c744;
-            let c748: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c710;
-            let c749: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c714;
-            let c750: T = <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004)
-                * c743;
-            let c751: T = c730 + c750;
-            let c753: T = c734
-                + <T as ::mpc_runtime::Scalar>::constant(0.030000000000000006);
-            let c754: T = c738
-                + <T as ::mpc_runtime::Scalar>::constant(0.030000000000000006);
-            let c756: T = c742
-                + <T as ::mpc_runtime::Scalar>::constant(0.09000000000000002);
-            let c757: T = self.jac[5usize][0usize];
-            let c758: T = self.jac[5usize][1usize];
-            let c759: T = self.jac[5usize][2usize];
-            let c760: T = self.jac[5usize][3usize];
-            let c761: T = self.jac[5usize][4usize];
-            let c762: T = self.jac[5usize][5usize];
-            let c763: T = self.obs[5usize][0usize];
-            let c764: T = self.obs[5usize][1usize];
-            let c765: T = self.obs[5usize][2usize];
-            let c766: T = self.obs_jac[5usize][0usize];
-            let c767: T = self.obs_jac[5usize][1usize];
-            let c768: T = reference.track[5usize][0usize];
-            let c769: T = reference.track[5usize][1usize];
-            let c770: T = reference.track[5usize][2usize];
-            let c771: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c757;
+            let c617: T = c597 + T::constant(0.30000000000000004) * c580;
+            let c631: T = self.obs[4][0] - reference.track[4][0];
+            let c635: T = T::constant(20.0) * c599;
+            let c648: T = T::constant(20.0) * c600;
+            let c659: T = T::constant(20.0) * c587;
+            let c672: T = T::constant(20.0) * c602;
+            let c687: T = self.obs[4][1] - reference.track[4][1];
+            let c691: T = T::constant(20.0) * c614;
+            let c704: T = T::constant(20.0) * c615;
+            let c715: T = T::constant(20.0) * c594;
+            let c728: T = T::constant(20.0) * c617;
+            let c743: T = self.obs[4][2] - reference.track[4][2];
+            let c744: T = T::constant(0.1) * c743;
+            let c757: T = self.jac[5][0];
+            let c758: T = self.jac[5][1];
+            let c766: T = self.obs_jac[5][0];
+            let c767: T = self.obs_jac[5][1];
+            let c771: T = T::constant(0.1) * c757;
             let c772: T = c585 + c771;
             let c773: T = c586 + c771;
-            let c774: T = c587 + c759;
-            let c775: T = <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004)
-                * c757;
-            let c776: T = c590 + c775;
-            let c777: T = c760 + c776;
-            let c778: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c758;
+            let c774: T = c587 + self.jac[5][2];
+            let c777: T = self.jac[5][3]
+                + (c590 + T::constant(0.30000000000000004) * c757);
+            let c778: T = T::constant(0.1) * c758;
             let c779: T = c592 + c778;
             let c780: T = c593 + c778;
-            let c781: T = c594 + c761;
-            let c782: T = <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004)
-                * c758;
-            let c783: T = c597 + c782;
-            let c784: T = c762 + c783;
-            let c785: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c766;
+            let c781: T = c594 + self.jac[5][4];
+            let c784: T = self.jac[5][5]
+                + (c597 + T::constant(0.30000000000000004) * c758);
+            let c785: T = T::constant(0.1) * c766;
             let c786: T = c772 + c785;
             let c787: T = c773 + c785;
-            let c788: T = <T as ::mpc_runtime::Scalar>::constant(0.4) * c766;
-            let c789: T = c777 + c788;
-            let c800: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c767;
+            let c789: T = c777 + T::constant(0.4) * c766;
+            let c800: T = T::constant(0.1) * c767;
             let c801: T = c779 + c800;
             let c802: T = c780 + c800;
-            let c803: T = <T as ::mpc_runtime::Scalar>::constant(0.4) * c767;
-            let c804: T = c784 + c803;
-            let c819: T = c763 - c768;
-            let c820: T = c79 * c819;
-            let c821: T = c689 + c820;
-            let c822: T = c82 + c690;
-            let c823: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c786;
-            let c824: T = c819 * c823;
-            let c825: T = c745 + c824;
-            let c826: T = c50 * c823;
-            let c827: T = c695 + c826;
-            let c828: T = c786 * c823;
-            let c829: T = c746 + c828;
-            let c830: T = c160 * c819;
-            let c831: T = c699 + c830;
-            let c832: T = c163 + c700;
-            let c833: T = c160 * c786;
-            let c834: T = c702 + c833;
-            let c835: T = c166 + c703;
-            let c836: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c787;
-            let c837: T = c819 * c836;
-            let c838: T = c747 + c837;
-            let c839: T = c50 * c836;
-            let c840: T = c708 + c839;
-            let c841: T = c786 * c836;
-            let c842: T = c748 + c841;
-            let c843: T = c110 * c836;
-            let c844: T = c712 + c843;
-            let c845: T = c787 * c836;
-            let c846: T = c749 + c845;
-            let c847: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c774;
-            let c848: T = c819 * c847;
-            let c849: T = c717 + c848;
-            let c850: T = c50 * c847;
-            let c851: T = c719 + c850;
-            let c852: T = c786 * c847;
-            let c853: T = c721 + c852;
-            let c854: T = c110 * c847;
-            let c855: T = c723 + c854;
-            let c856: T = c787 * c847;
-            let c857: T = c725 + c856;
-            let c858: T = c774 * c847;
-            let c859: T = c727 + c858;
-            let c860: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c789;
-            let c861: T = c819 * c860;
-            let c862: T = c751 + c861;
-            let c863: T = c50 * c860;
-            let c864: T = c732 + c863;
-            let c865: T = c786 * c860;
-            let c866: T = c753 + c865;
-            let c867: T = c110 * c860;
-            let c868: T = c736 + c867;
-            let c869: T = c787 * c860;
-            let c870: T = c754 + c869;
-            let c871: T = c774 * c860;
-            let c872: T = c740 + c871;
-            let c873: T = c789 * c860;
-            let c874: T = c756 + c873;
-            let c875: T = c764 - c769;
-            let c876: T = c91 * c875;
-            let c877: T = c821 + c876;
-            let c878: T = c94 + c822;
-            let c879: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c801;
-            let c880: T = c875 * c879;
-            let c881: T = c825 + c880;
-            let c882: T = c52 * c879;
-            let c883: T = c827 + c882;
-            let c884: T = c801 * c879;
-            let c885: T = c829 + c884;
-            let c886: T = c188 * c875;
-            let c887: T = c831 + c886;
-            let c888: T = c191 + c832;
-            let c889: T = c188 * c801;
-            let c890: T = c834 + c889;
-            let c891: T = c195 + c835;
-            let c892: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c802;
-            let c893: T = c875 * c892;
-            let c894: T = c838 + c893;
-            let c895: T = c52 * c892;
-            let c896: T = c840 + c895;
-            let c897: T = c801 * c892;
-            let c898: T = c842 + c897;
-            let c899: T = c112 * c892;
-            let c900: T = c844 + c899;
-            let c901: T = c802 * c892;
-            let c902: T = c846 + c901;
-            let c903: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c781;
-            let c904: T = c875 * c903;
-            let c905: T = c849 + c904;
-            let c906: T = c52 * c903;
-            let c907: T = c851 + c906;
-            let c908: T = c801 * c903;
-            let c909: T = c853 + c908;
-            let c910: T = c112 * c903;
-            let c911: T = c855 + c910;
-            let c912: T = c802 * c903;
-            let c913: T = c857 + c912;
-            let c914: T = c781 * c903;
-            let c915: T = c859 + c914;
-            let c916: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c804;
-            let c917: T = c875 * c916;
-            let c918: T = c862 + c917;
-            let c919: T = c52 * c916;
-            let c920: T = c864 + c919;
-            let c921: T = c801 * c916;
-            let c922: T = c866 + c921;
-            let c923: T = c112 * c916;
-            let c924: T = c868 + c923;
-            let c925: T = c802 * c916;
-            let c926: T = c870 + c925;
-            let c927: T = c781 * c916;
-            let c928: T = c872 + c927;
-            let c929: T = c804 * c916;
-            let c930: T = c874 + c929;
-            let c931: T = c765 - c770;
-            let c932: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c931;
-            let c933: T = c881 + c932;
-            let c934: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c885;
-            let c935: T = c894 + c932;
-            let c936: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c898;
-            let c937: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c902;
-            let c938: T = <T as ::mpc_runtime::Scalar>::constant(0.4) * c931;
-            let c939: T = c918 + c938;
-            let c940: T = <T as ::mpc_runtime::Scalar>::constant(0.04000000000000001)
-                + c922;
-            let c941: T = <T as ::mpc_runtime::Scalar>::constant(0.04000000000000001)
-                + c926;
-            let c943: T = c930
-                + <T as ::mpc_runtime::Scalar>::constant(0.16000000000000003);
-            let c944: T = self.jac[6usize][0usize];
-            let c945: T = self.jac[6usize][1usize];
-            let c946: T = self.jac[6usize][2usize];
-            let c947: T = self.jac[6usize][3usize];
-            let c948: T = self.jac[6usize][4usize];
-            let c949: T = self.jac[6usize][5usize];
-            let c950: T = self.obs[6usize][0usize];
-            let c951: T = self.obs[6usize][1usize];
-            let c952: T = self.obs[6usize][2usize];
-            let c953: T = self.obs_jac[6usize][0usize];
-            let c954: T = self.obs_jac[6usize][1usize];
-            let c955: T = reference.track[6usize][0usize];
-            let c956: T = reference.track[6usize][1usize];
-            let c957: T = reference.track[6usize][2usize];
-            let c958: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c944;
+            let c804: T = c784 + T::constant(0.4) * c767;
+            let c819: T = self.obs[5][0] - reference.track[5][0];
+            let c823: T = T::constant(20.0) * c786;
+            let c836: T = T::constant(20.0) * c787;
+            let c847: T = T::constant(20.0) * c774;
+            let c860: T = T::constant(20.0) * c789;
+            let c875: T = self.obs[5][1] - reference.track[5][1];
+            let c879: T = T::constant(20.0) * c801;
+            let c892: T = T::constant(20.0) * c802;
+            let c903: T = T::constant(20.0) * c781;
+            let c916: T = T::constant(20.0) * c804;
+            let c931: T = self.obs[5][2] - reference.track[5][2];
+            let c932: T = T::constant(0.1) * c931;
+            let c944: T = self.jac[6][0];
+            let c945: T = self.jac[6][1];
+            let c953: T = self.obs_jac[6][0];
+            let c954: T = self.obs_jac[6][1];
+            let c958: T = T::constant(0.1) * c944;
             let c959: T = c772 + c958;
             let c960: T = c773 + c958;
-            let c961: T = c774 + c946;
-            let c962: T = <T as ::mpc_runtime::Scalar>::constant(0.4) * c944;
-            let c963: T = c777 + c962;
-            let c964: T = c947 + c963;
-            let c965: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c945;
+            let c961: T = c774 + self.jac[6][2];
+            let c964: T = self.jac[6][3] + (c777 + T::constant(0.4) * c944);
+            let c965: T = T::constant(0.1) * c945;
             let c966: T = c779 + c965;
             let c967: T = c780 + c965;
-            let c968: T = c781 + c948;
-            let c969: T = <T as ::mpc_runtime::Scalar>::constant(0.4) * c945;
-            let c970: T = c784 + c969;
-            let c971: T = c949 + c970;
-            let c973: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c953;
+            let c968: T = c781 + self.jac[6][4];
+            let c971: T = self.jac[6][5] + (c784 + T::constant(0.4) * c945);
+            let c973: T = T::constant(0.1) * c953;
             let c974: T = c959 + c973;
             let c975: T = c960 + c973;
-            let c976: T = c953 * <T as ::mpc_runtime::Scalar>::constant(0.5);
-            let c977: T = c964 + c976;
-            let c988: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c954;
+            let c977: T = c964 + c953 * T::constant(0.5);
+            let c988: T = T::constant(0.1) * c954;
             let c989: T = c966 + c988;
             let c990: T = c967 + c988;
-            let c991: T = c954 * <T as ::mpc_runtime::Scalar>::constant(0.5);
-            let c992: T = c971 + c991;
-            let c1007: T = c950 - c955;
-            let c1008: T = c79 * c1007;
-            let c1009: T = c877 + c1008;
-            let c1010: T = c82 + c878;
-            let c1011: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c974;
-            let c1012: T = c1007 * c1011;
-            let c1013: T = c933 + c1012;
-            let c1014: T = c50 * c1011;
-            let c1015: T = c883 + c1014;
-            let c1016: T = c974 * c1011;
-            let c1017: T = c934 + c1016;
-            let c1018: T = c160 * c1007;
-            let c1019: T = c887 + c1018;
-            let c1020: T = c163 + c888;
-            let c1021: T = c160 * c974;
-            let c1022: T = c890 + c1021;
-            let c1023: T = c166 + c891;
-            let c1024: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c975;
-            let c1025: T = c1007 * c1024;
-            let c1026: T = c935 + c1025;
-            let c1027: T = c50 * c1024;
-            let c1028: T = c896 + c1027;
-            let c1029: T = c974 * c1024;
-            let c1030: T = c936 + c1029;
-            let c1031: T = c110 * c1024;
-            let c1032: T = c900 + c1031;
-            let c1033: T = c975 * c1024;
-            let c1034: T = c937 + c1033;
-            let c1035: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c961;
-            let c1036: T = c1007 * c1035;
-            let c1037: T = c905 + c1036;
-            let c1038: T = c50 * c1035;
-            let c1039: T = c907 + c1038;
-            let c1040: T = c974 * c1035;
-            let c1041: T = c909 + c1040;
-            let c1042: T = c110 * c1035;
-            let c1043: T = c911 + c1042;
-            let c1044: T = c975 * c1035;
-            let c1045: T = c913 + c1044;
-            let c1046: T = c961 * c1035;
-            let c1047: T = c915 + c1046;
-            let c1048: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c977;
-            let c1049: T = c1007 * c1048;
-            let c1050: T = c939 + c1049;
-            let c1051: T = c50 * c1048;
-            let c1052: T = c920 + c1051;
-            let c1053: T = c974 * c1048;
-            let c1054: T = c940 + c1053;
-            let c1055: T = c110 * c1048;
-            let c1056: T = c924 + c1055;
-            let c1057: T = c975 * c1048;
-            let c1058: T = c941 + c1057;
-            let c1059: T = c961 * c1048;
-            let c1060: T = c928 + c1059;
-            let c1061: T = c977 * c1048;
-            let c1062: T = c943 + c1061;
-            let c1063: T = c951 - c956;
-            let c1064: T = c91 * c1063;
-            let c1065: T = c1009 + c1064;
-            let c1066: T = c94 + c1010;
-            let c1067: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c989;
-            let c1068: T = c1063 * c1067;
-            let c1069: T = c1013 + c1068;
-            let c1070: T = c52 * c1067;
-            let c1071: T = c1015 + c1070;
-            let c1072: T = c989 * c1067;
-            let c1073: T = c1017 + c1072;
-            let c1074: T = c188 * c1063;
-            let c1075: T = c1019 + c1074;
-            let c1076: T = c191 + c1020;
-            let c1077: T = c188 * c989;
-            let c1078: T = c1022 + c1077;
-            let c1079: T = c195 + c1023;
-            let c1080: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c990;
-            let c1081: T = c1063 * c1080;
-            let c1082: T = c1026 + c1081;
-            let c1083: T = c52 * c1080;
-            let c1084: T = c1028 + c1083;
-            let c1085: T = c989 * c1080;
-            let c1086: T = c1030 + c1085;
-            let c1087: T = c112 * c1080;
-            let c1088: T = c1032 + c1087;
-            let c1089: T = c990 * c1080;
-            let c1090: T = c1034 + c1089;
-            let c1091: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c968;
-            let c1092: T = c1063 * c1091;
-            let c1093: T = c1037 + c1092;
-            let c1094: T = c52 * c1091;
-            let c1095: T = c1039 + c1094;
-            let c1096: T = c989 * c1091;
-            let c1097: T = c1041 + c1096;
-            let c1098: T = c112 * c1091;
-            let c1099: T = c1043 + c1098;
-            let c1100: T = c990 * c1091;
-            let c1101: T = c1045 + c1100;
-            let c1102: T = c968 * c1091;
-            let c1103: T = c1047 + c1102;
-            let c1104: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c992;
-            let c1105: T = c1063 * c1104;
-            let c1106: T = c1050 + c1105;
-            let c1107: T = c52 * c1104;
-            let c1108: T = c1052 + c1107;
-            let c1109: T = c989 * c1104;
-            let c1110: T = c1054 + c1109;
-            let c1111: T = c112 * c1104;
-            let c1112: T = c1056 + c1111;
-            let c1113: T = c990 * c1104;
-            let c1114: T = c1058 + c1113;
-            let c1115: T = c968 * c1104;
-            let c1116: T = c1060 + c1115;
-            let c1117: T = c992 * c1104;
-            let c1118: T = c1062 + c1117;
-            let c1119: T = c952 - c957;
-            let c1120: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1119;
-            let c1121: T = c1069 + c1120;
-            let c1122: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c1073;
-            let c1123: T = c1082 + c1120;
-            let c1124: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c1086;
-            let c1125: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c1090;
-            let c1126: T = <T as ::mpc_runtime::Scalar>::constant(0.5) * c1119;
-            let c1127: T = c1106 + c1126;
-            let c1129: T = c1110 + <T as ::mpc_runtime::Scalar>::constant(0.05);
-            let c1130: T = c1114 + <T as ::mpc_runtime::Scalar>::constant(0.05);
-            let c1132: T = c1118 + <T as ::mpc_runtime::Scalar>::constant(0.25);
-            let c1133: T = self.jac[7usize][0usize];
-            let c1134: T = self.jac[7usize][1usize];
-            let c1135: T = self.jac[7usize][2usize];
-            let c1136: T = self.jac[7usize][3usize];
-            let c1137: T = self.jac[7usize][4usize];
-            let c1138: T = self.jac[7usize][5usize];
-            let c1139: T = self.obs[7usize][0usize];
-            let c1140: T = self.obs[7usize][1usize];
-            let c1141: T = self.obs[7usize][2usize];
-            let c1142: T = self.obs_jac[7usize][0usize];
-            let c1143: T = self.obs_jac[7usize][1usize];
-            let c1144: T = reference.track[7usize][0usize];
-            let c1145: T = reference.track[7usize][1usize];
-            let c1146: T = reference.track[7usize][2usize];
-            let c1147: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1133;
+            let c992: T = c971 + c954 * T::constant(0.5);
+            let c1007: T = self.obs[6][0] - reference.track[6][0];
+            let c1011: T = T::constant(20.0) * c974;
+            let c1024: T = T::constant(20.0) * c975;
+            let c1035: T = T::constant(20.0) * c961;
+            let c1048: T = T::constant(20.0) * c977;
+            let c1063: T = self.obs[6][1] - reference.track[6][1];
+            let c1067: T = T::constant(20.0) * c989;
+            let c1080: T = T::constant(20.0) * c990;
+            let c1091: T = T::constant(20.0) * c968;
+            let c1104: T = T::constant(20.0) * c992;
+            let c1119: T = self.obs[6][2] - reference.track[6][2];
+            let c1120: T = T::constant(0.1) * c1119;
+            let c1133: T = self.jac[7][0];
+            let c1134: T = self.jac[7][1];
+            let c1142: T = self.obs_jac[7][0];
+            let c1143: T = self.obs_jac[7][1];
+            let c1147: T = T::constant(0.1) * c1133;
             let c1148: T = c959 + c1147;
             let c1149: T = c960 + c1147;
-            let c1150: T = c961 + c1135;
-            let c1151: T = <T as ::mpc_runtime::Scalar>::constant(0.5) * c1133;
-            let c1152: T = c964 + c1151;
-            let c1153: T = c1136 + c1152;
-            let c1154: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1134;
+            let c1150: T = c961 + self.jac[7][2];
+            let c1153: T = self.jac[7][3] + (c964 + T::constant(0.5) * c1133);
+            let c1154: T = T::constant(0.1) * c1134;
             let c1155: T = c966 + c1154;
             let c1156: T = c967 + c1154;
-            let c1157: T = c968 + c1137;
-            let c1158: T = <T as ::mpc_runtime::Scalar>::constant(0.5) * c1134;
-            let c1159: T = c971 + c1158;
-            let c1160: T = c1138 + c1159;
-            let c1162: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1142;
+            let c1157: T = c968 + self.jac[7][4];
+            let c1160: T = self.jac[7][5] + (c971 + T::constant(0.5) * c1134);
+            let c1162: T = T::constant(0.1) * c1142;
             let c1163: T = c1148 + c1162;
             let c1164: T = c1149 + c1162;
-            let c1165: T = c1142 * <T as ::mpc_runtime::Scalar>::constant(0.6);
-            let c1166: T = c1153 + c1165;
-            let c1177: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1143;
+            let c1166: T = c1153 + c1142 * T::constant(0.6);
+            let c1177: T = T::constant(0.1) * c1143;
             let c1178: T = c1155 + c1177;
             let c1179: T = c1156 + c1177;
-            let c1180: T = c1143 * <T as ::mpc_runtime::Scalar>::constant(0.6);
-            let c1181: T = c1160 + c1180;
-            let c1196: T = c1139 - c1144;
-            let c1197: T = c79 * c1196;
-            let c1198: T = c1065 + c1197;
-            let c1199: T = c82 + c1066;
-            let c1200: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1163;
-            let c1201: T = c1196 * c1200;
-            let c1202: T = c1121 + c1201;
-            let c1203: T = c50 * c1200;
-            let c1204: T = c1071 + c1203;
-            let c1205: T = c1163 * c1200;
-            let c1206: T = c1122 + c1205;
-            let c1207: T = c160 * c1196;
-            let c1208: T = c1075 + c1207;
-            let c1209: T = c163 + c1076;
-            let c1210: T = c160 * c1163;
-            let c1211: T = c1078 + c1210;
-            let c1212: T = c166 + c1079;
-            let c1213: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1164;
-            let c1214: T = c1196 * c1213;
-            let c1215: T = c1123 + c1214;
-            let c1216: T = c50 * c1213;
-            let c1217: T = c1084 + c1216;
-            let c1218: T = c1163 * c1213;
-            let c1219: T = c1124 + c1218;
-            let c1220: T = c110 * c1213;
-            let c1221: T = c1088 + c1220;
-            let c1222: T = c1164 * c1213;
-            let c1223: T = c1125 + c1222;
-            let c1224: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1150;
-            let c1225: T = c1196 * c1224;
-            let c1226: T = c1093 + c1225;
-            let c1227: T = c50 * c1224;
-            let c1228: T = c1095 + c1227;
-            let c1229: T = c1163 * c1224;
-            let c1230: T = c1097 + c1229;
-            let c1231: T = c110 * c1224;
-            let c1232: T = c1099 + c1231;
-            let c1233: T = c1164 * c1224;
-            let c1234: T = c1101 + c1233;
-            let c1235: T = c1150 * c1224;
-            let c1236: T = c1103 + c1235;
-            let c1237: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1166;
-            let c1238: T = c1196 * c1237;
-            let c1239: T = c1127 + c1238;
-            let c1240: T = c50 * c1237;
-            let c1241: T = c1108 + c1240;
-            let c1242: T = c1163 * c1237;
-            let c1243: T = c1129 + c1242;
-            let c1244: T = c110 * c1237;
-            let c1245: T = c1112 + c1244;
-            let c1246: T = c1164 * c1237;
-            let c1247: T = c1130 + c1246;
-            let c1248: T = c1150 * c1237;
-            let c1249: T = c1116 + c1248;
-            let c1250: T = c1166 * c1237;
-            let c1251: T = c1132 + c1250;
-            let c1252: T = c1140 - c1145;
-            let c1253: T = c91 * c1252;
-            let c1254: T = c1198 + c1253;
-            let c1255: T = c94 + c1199;
-            let c1256: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1178;
-            let c1257: T = c1252 * c1256;
-            let c1258: T = c1202 + c1257;
-            let c1259: T = c52 * c1256;
-            let c1260: T = c1204 + c1259;
-            let c1261: T = c1178 * c1256;
-            let c1262: T = c1206 + c1261;
-            let c1263: T = c188 * c1252;
-            let c1264: T = c1208 + c1263;
-            let c1265: T = c191 + c1209;
-            let c1266: T = c188 * c1178;
-            let c1267: T = c1211 + c1266;
-            let c1268: T = c195 + c1212;
-            let c1269: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1179;
-            let c1270: T = c1252 * c1269;
-            let c1271: T = c1215 + c1270;
-            let c1272: T = c52 * c1269;
-            let c1273: T = c1217 + c1272;
-            let c1274: T = c1178 * c1269;
-            let c1275: T = c1219 + c1274;
-            let c1276: T = c112 * c1269;
-            let c1277: T = c1221 + c1276;
-            let c1278: T = c1179 * c1269;
-            let c1279: T = c1223 + c1278;
-            let c1280: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1157;
-            let c1281: T = c1252 * c1280;
-            let c1282: T = c1226 + c1281;
-            let c1283: T = c52 * c1280;
-            let c1284: T = c1228 + c1283;
-            let c1285: T = c1178 * c1280;
-            let c1286: T = c1230 + c1285;
-            let c1287: T = c112 * c1280;
-            let c1288: T = c1232 + c1287;
-            let c1289: T = c1179 * c1280;
-            let c1290: T = c1234 + c1289;
-            let c1291: T = c1157 * c1280;
-            let c1292: T = c1236 + c1291;
-            let c1293: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1181;
-            let c1294: T = c1252 * c1293;
-            let c1295: T = c1239 + c1294;
-            let c1296: T = c52 * c1293;
-            let c1297: T = c1241 + c1296;
-            let c1298: T = c1178 * c1293;
-            let c1299: T = c1243 + c1298;
-            let c1300: T = c112 * c1293;
-            let c1301: T = c1245 + c1300;
-            let c1302: T = c1179 * c1293;
-            let c1303: T = c1247 + c1302;
-            let c1304: T = c1157 * c1293;
-            let c1305: T = c1249 + c1304;
-            let c1306: T = c1181 * c1293;
-            let c1307: T = c1251 + c1306;
-            let c1308: T = c1141 - c1146;
-            let c1309: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1308;
-            let c1310: T = c1258 + c1309;
-            let c1311: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c1262;
-            let c1312: T = c1271 + c1309;
-            let c1313: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c1275;
-            let c1314: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c1279;
-            let c1315: T = <T as ::mpc_runtime::Scalar>::constant(0.6) * c1308;
-            let c1316: T = c1295 + c1315;
-            let c1318: T = c1299 + <T as ::mpc_runtime::Scalar>::constant(0.06);
-            let c1319: T = c1303 + <T as ::mpc_runtime::Scalar>::constant(0.06);
-            let c1321: T = c1307 + <T as ::mpc_runtime::Scalar>::constant(0.36);
-            let c1322: T = self.jac[8usize][0usize];
-            let c1323: T = self.jac[8usize][1usize];
-            let c1324: T = self.jac[8usize][2usize];
-            let c1325: T = self.jac[8usize][3usize];
-            let c1326: T = self.jac[8usize][4usize];
-            let c1327: T = self.jac[8usize][5usize];
-            let c1328: T = self.obs[8usize][0usize];
-            let c1329: T = self.obs[8usize][1usize];
-            let c1330: T = self.obs[8usize][2usize];
-            let c1331: T = self.obs_jac[8usize][0usize];
-            let c1332: T = self.obs_jac[8usize][1usize];
-            let c1333: T = reference.track[8usize][0usize];
-            let c1334: T = reference.track[8usize][1usize];
-            let c1335: T = reference.track[8usize][2usize];
-            let c1336: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1322;
+            let c1181: T = c1160 + c1143 * T::constant(0.6);
+            let c1196: T = self.obs[7][0] - reference.track[7][0];
+            let c1200: T = T::constant(20.0) * c1163;
+            let c1213: T = T::constant(20.0) * c1164;
+            let c1224: T = T::constant(20.0) * c1150;
+            let c1237: T = T::constant(20.0) * c1166;
+            let c1252: T = self.obs[7][1] - reference.track[7][1];
+            let c1256: T = T::constant(20.0) * c1178;
+            let c1269: T = T::constant(20.0) * c1179;
+            let c1280: T = T::constant(20.0) * c1157;
+            let c1293: T = T::constant(20.0) * c1181;
+            let c1308: T = self.obs[7][2] - reference.track[7][2];
+            let c1309: T = T::constant(0.1) * c1308;
+            let c1322: T = self.jac[8][0];
+            let c1323: T = self.jac[8][1];
+            let c1331: T = self.obs_jac[8][0];
+            let c1332: T = self.obs_jac[8][1];
+            let c1336: T = T::constant(0.1) * c1322;
             let c1337: T = c1148 + c1336;
             let c1338: T = c1149 + c1336;
-            let c1339: T = c1150 + c1324;
-            let c1340: T = <T as ::mpc_runtime::Scalar>::constant(0.6) * c1322;
-            let c1341: T = c1153 + c1340;
-            let c1342: T = c1325 + c1341;
-            let c1343: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1323;
+            let c1339: T = c1150 + self.jac[8][2];
+            let c1342: T = self.jac[8][3] + (c1153 + T::constant(0.6) * c1322);
+            let c1343: T = T::constant(0.1) * c1323;
             let c1344: T = c1155 + c1343;
             let c1345: T = c1156 + c1343;
-            let c1346: T = c1157 + c1326;
-            let c1347: T = <T as ::mpc_runtime::Scalar>::constant(0.6) * c1323;
-            let c1348: T = c1160 + c1347;
-            let c1349: T = c1327 + c1348;
-            let c1351: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1331;
+            let c1346: T = c1157 + self.jac[8][4];
+            let c1349: T = self.jac[8][5] + (c1160 + T::constant(0.6) * c1323);
+            let c1351: T = T::constant(0.1) * c1331;
             let c1352: T = c1337 + c1351;
             let c1353: T = c1338 + c1351;
-            let c1354: T = c1331 * <T as ::mpc_runtime::Scalar>::constant(0.7);
-            let c1355: T = c1342 + c1354;
-            let c1366: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1332;
+            let c1355: T = c1342 + c1331 * T::constant(0.7);
+            let c1366: T = T::constant(0.1) * c1332;
             let c1367: T = c1344 + c1366;
             let c1368: T = c1345 + c1366;
-            let c1369: T = c1332 * <T as ::mpc_runtime::Scalar>::constant(0.7);
-            let c1370: T = c1349 + c1369;
-            let c1385: T = c1328 - c1333;
-            let c1386: T = c79 * c1385;
-            let c1387: T = c1254 + c1386;
-            let c1388: T = c82 + c1255;
-            let c1389: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1352;
-            let c1390: T = c1385 * c1389;
-            let c1391: T = c1310 + c1390;
-            let c1392: T = c50 * c1389;
-            let c1393: T = c1260 + c1392;
-            let c1394: T = c1352 * c1389;
-            let c1395: T = c1311 + c1394;
-            let c1396: T = c160 * c1385;
-            let c1397: T = c1264 + c1396;
-            let c1398: T = c163 + c1265;
-            let c1399: T = c160 * c1352;
-            let c1400: T = c1267 + c1399;
-            let c1401: T = c166 + c1268;
-            let c1402: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1353;
-            let c1403: T = c1385 * c1402;
-            let c1404: T = c1312 + c1403;
-            let c1405: T = c50 * c1402;
-            let c1406: T = c1273 + c1405;
-            let c1407: T = c1352 * c1402;
-            let c1408: T = c1313 + c1407;
-            let c1409: T = c110 * c1402;
-            let c1410: T = c1277 + c1409;
-            let c1411: T = c1353 * c1402;
-            let c1412: T = c1314 + c1411;
-            let c1413: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1339;
-            let c1414: T = c1385 * c1413;
-            let c1415: T = c1282 + c1414;
-            let c1416: T = c50 * c1413;
-            let c1417: T = c1284 + c1416;
-            let c1418: T = c1352 * c1413;
-            let c1419: T = c1286 + c1418;
-            let c1420: T = c110 * c1413;
-            let c1421: T = c1288 + c1420;
-            let c1422: T = c1353 * c1413;
-            let c1423: T = c1290 + c1422;
-            let c1424: T = c1339 * c1413;
-            let c1425: T = c1292 + c1424;
-            let c1426: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1355;
-            let c1427: T = c1385 * c1426;
-            let c1428: T = c1316 + c1427;
-            let c1429: T = c50 * c1426;
-            let c1430: T = c1297 + c1429;
-            let c1431: T = c1352 * c1426;
-            let c1432: T = c1318 + c1431;
-            let c1433: T = c110 * c1426;
-            let c1434: T = c1301 + c1433;
-            let c1435: T = c1353 * c1426;
-            let c1436: T = c1319 + c1435;
-            let c1437: T = c1339 * c1426;
-            let c1438: T = c1305 + c1437;
-            let c1439: T = c1355 * c1426;
-            let c1440: T = c1321 + c1439;
-            let c1441: T = c1329 - c1334;
-            let c1442: T = c91 * c1441;
-            let c1443: T = c1387 + c1442;
-            let c1444: T = c94 + c1388;
-            let c1445: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1367;
-            let c1446: T = c1441 * c1445;
-            let c1447: T = c1391 + c1446;
-            let c1448: T = c52 * c1445;
-            let c1449: T = c1393 + c1448;
-            let c1450: T = c1367 * c1445;
-            let c1451: T = c1395 + c1450;
-            let c1452: T = c188 * c1441;
-            let c1453: T = c1397 + c1452;
-            let c1454: T = c191 + c1398;
-            let c1455: T = c188 * c1367;
-            let c1456: T = c1400 + c1455;
-            let c1457: T = c195 + c1401;
-            let c1458: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1368;
-            let c1459: T = c1441 * c1458;
-            let c1460: T = c1404 + c1459;
-            let c1461: T = c52 * c1458;
-            let c1462: T = c1406 + c1461;
-            let c1463: T = c1367 * c1458;
-            let c1464: T = c1408 + c1463;
-            let c1465: T = c112 * c1458;
-            let c1466: T = c1410 + c1465;
-            let c1467: T = c1368 * c1458;
-            let c1468: T = c1412 + c1467;
-            let c1469: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1346;
-            let c1470: T = c1441 * c1469;
-            let c1471: T = c1415 + c1470;
-            let c1472: T = c52 * c1469;
-            let c1473: T = c1417 + c1472;
-            let c1474: T = c1367 * c1469;
-            let c1475: T = c1419 + c1474;
-            let c1476: T = c112 * c1469;
-            let c1477: T = c1421 + c1476;
-            let c1478: T = c1368 * c1469;
-            let c1479: T = c1423 + c1478;
-            let c1480: T = c1346 * c1469;
-            let c1481: T = c1425 + c1480;
-            let c1482: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1370;
-            let c1483: T = c1441 * c1482;
-            let c1484: T = c1428 + c1483;
-            let c1485: T = c52 * c1482;
-            let c1486: T = c1430 + c1485;
-            let c1487: T = c1367 * c1482;
-            let c1488: T = c1432 + c1487;
-            let c1489: T = c112 * c1482;
-            let c1490: T = c1434 + c1489;
-            let c1491: T = c1368 * c1482;
-            let c1492: T = c1436 + c1491;
-            let c1493: T = c1346 * c1482;
-            let c1494: T = c1438 + c1493;
-            let c1495: T = c1370 * c1482;
-            let c1496: T = c1440 + c1495;
-            let c1497: T = c1330 - c1335;
-            let c1498: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1497;
-            let c1499: T = c1447 + c1498;
-            let c1500: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c1451;
-            let c1501: T = c1460 + c1498;
-            let c1502: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c1464;
-            let c1503: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c1468;
-            let c1504: T = <T as ::mpc_runtime::Scalar>::constant(0.7) * c1497;
-            let c1505: T = c1484 + c1504;
-            let c1507: T = c1488
-                + <T as ::mpc_runtime::Scalar>::constant(0.06999999999999999);
-            let c1508: T = c1492
-                + <T as ::mpc_runtime::Scalar>::constant(0.06999999999999999);
-            let c1510: T = c1496
-                + <T as ::mpc_runtime::Scalar>::constant(0.48999999999999994);
-            let c1511: T = self.jac[9usize][0usize];
-            let c1512: T = self.jac[9usize][1usize];
-            let c1513: T = self.jac[9usize][2usize];
-            let c1514: T = self.jac[9usize][3usize];
-            let c1515: T = self.jac[9usize][4usize];
-            let c1516: T = self.jac[9usize][5usize];
-            let c1517: T = self.obs[9usize][0usize];
-            let c1518: T = self.obs[9usize][1usize];
-            let c1519: T = self.obs[9usize][2usize];
-            let c1520: T = self.obs_jac[9usize][0usize];
-            let c1521: T = self.obs_jac[9usize][1usize];
-            let c1522: T = reference.track[9usize][0usize];
-            let c1523: T = reference.track[9usize][1usize];
-            let c1524: T = reference.track[9usize][2usize];
-            let c1525: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1511;
+            let c1370: T = c1349 + c1332 * T::constant(0.7);
+            let c1385: T = self.obs[8][0] - reference.track[8][0];
+            let c1389: T = T::constant(20.0) * c1352;
+            let c1402: T = T::constant(20.0) * c1353;
+            let c1413: T = T::constant(20.0) * c1339;
+            let c1426: T = T::constant(20.0) * c1355;
+            let c1441: T = self.obs[8][1] - reference.track[8][1];
+            let c1445: T = T::constant(20.0) * c1367;
+            let c1458: T = T::constant(20.0) * c1368;
+            let c1469: T = T::constant(20.0) * c1346;
+            let c1482: T = T::constant(20.0) * c1370;
+            let c1497: T = self.obs[8][2] - reference.track[8][2];
+            let c1498: T = T::constant(0.1) * c1497;
+            let c1511: T = self.jac[9][0];
+            let c1512: T = self.jac[9][1];
+            let c1520: T = self.obs_jac[9][0];
+            let c1521: T = self.obs_jac[9][1];
+            let c1525: T = T::constant(0.1) * c1511;
             let c1526: T = c1337 + c1525;
             let c1527: T = c1338 + c1525;
-            let c1528: T = c1339 + c1513;
-            let c1529: T = <T as ::mpc_runtime::Scalar>::constant(0.7) * c1511;
-            let c1530: T = c1342 + c1529;
-            let c1531: T = c1514 + c1530;
-            let c1532: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1512;
+            let c1528: T = c1339 + self.jac[9][2];
+            let c1531: T = self.jac[9][3] + (c1342 + T::constant(0.7) * c1511);
+            let c1532: T = T::constant(0.1) * c1512;
             let c1533: T = c1344 + c1532;
             let c1534: T = c1345 + c1532;
-            let c1535: T = c1346 + c1515;
-            let c1536: T = <T as ::mpc_runtime::Scalar>::constant(0.7) * c1512;
-            let c1537: T = c1349 + c1536;
-            let c1538: T = c1516 + c1537;
-            let c1540: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1520;
+            let c1535: T = c1346 + self.jac[9][4];
+            let c1538: T = self.jac[9][5] + (c1349 + T::constant(0.7) * c1512);
+            let c1540: T = T::constant(0.1) * c1520;
             let c1541: T = c1526 + c1540;
             let c1542: T = c1527 + c1540;
-            let c1543: T = c1520
-                * <T as ::mpc_runtime::Scalar>::constant(0.7999999999999999);
-            let c1544: T = c1531 + c1543;
-            let c1555: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1521;
+            let c1544: T = c1531 + c1520 * T::constant(0.7999999999999999);
+            let c1555: T = T::constant(0.1) * c1521;
             let c1556: T = c1533 + c1555;
             let c1557: T = c1534 + c1555;
-            let c1558: T = c1521
-                * <T as ::mpc_runtime::Scalar>::constant(0.7999999999999999);
-            let c1559: T = c1538 + c1558;
-            let c1574: T = c1517 - c1522;
-            let c1575: T = c79 * c1574;
-            let c1576: T = c1443 + c1575;
-            let c1577: T = c82 + c1444;
-            let c1578: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1541;
-            let c1579: T = c1574 * c1578;
-            let c1580: T = c1499 + c1579;
-            let c1581: T = c50 * c1578;
-            let c1582: T = c1449 + c1581;
-            let c1583: T = c1541 * c1578;
-            let c1584: T = c1500 + c1583;
-            let c1585: T = c160 * c1574;
-            let c1586: T = c1453 + c1585;
-            let c1587: T = c163 + c1454;
-            let c1588: T = c160 * c1541;
-            let c1589: T = c1456 + c1588;
-            let c1590: T = c166 + c1457;
-            let c1591: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1542;
-            let c1592: T = c1574 * c1591;
-            let c1593: T = c1501 + c1592;
-            let c1594: T = c50 * c1591;
-            let c1595: T = c1462 + c1594;
-            let c1596: T = c1541 * c1591;
-            let c1597: T = c1502 + c1596;
-            let c1598: T = c110 * c1591;
-            let c1599: T = c1466 + c1598;
-            let c1600: T = c1542 * c1591;
-            let c1601: T = c1503 + c1600;
-            let c1602: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1528;
-            let c1603: T = c1574 * c1602;
-            let c1604: T = c1471 + c1603;
-            let c1605: T = c50 * c1602;
-            let c1606: T = c1473 + c1605;
-            let c1607: T = c1541 * c1602;
-            let c1608: T = c1475 + c1607;
-            let c1609: T = c110 * c1602;
-            let c1610: T = c1477 + c1609;
-            let c1611: T = c1542 * c1602;
-            let c1612: T = c1479 + c1611;
-            let c1613: T = c1528 * c1602;
-            let c1614: T = c1481 + c1613;
-            let c1615: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1544;
-            let c1616: T = c1574 * c1615;
-            let c1617: T = c1505 + c1616;
-            let c1618: T = c50 * c1615;
-            let c1619: T = c1486 + c1618;
-            let c1620: T = c1541 * c1615;
-            let c1621: T = c1507 + c1620;
-            let c1622: T = c110 * c1615;
-            let c1623: T = c1490 + c1622;
-            let c1624: T = c1542 * c1615;
-            let c1625: T = c1508 + c1624;
-            let c1626: T = c1528 * c1615;
-            let c1627: T = c1494 + c1626;
-            let c1628: T = c1544 * c1615;
-            let c1629: T = c1510 + c1628;
-            let c1630: T = c1518 - c1523;
-            let c1631: T = c91 * c1630;
-            let c1632: T = c1576 + c1631;
-            let c1633: T = c94 + c1577;
-            let c1634: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1556;
-            let c1635: T = c1630 * c1634;
-            let c1636: T = c1580 + c1635;
-            let c1637: T = c52 * c1634;
-            let c1638: T = c1582 + c1637;
-            let c1639: T = c1556 * c1634;
-            let c1640: T = c1584 + c1639;
-            let c1641: T = c188 * c1630;
-            let c1642: T = c1586 + c1641;
-            let c1643: T = c191 + c1587;
-            let c1644: T = c188 * c1556;
-            let c1645: T = c1589 + c1644;
-            let c1646: T = c195 + c1590;
-            let c1647: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1557;
-            let c1648: T = c1630 * c1647;
-            let c1649: T = c1593 + c1648;
-            let c1650: T = c52 * c1647;
-            let c1651: T = c1595 + c1650;
-            let c1652: T = c1556 * c1647;
-            let c1653: T = c1597 + c1652;
-            let c1654: T = c112 * c1647;
-            let c1655: T = c1599 + c1654;
-            let c1656: T = c1557 * c1647;
-            let c1657: T = c1601 + c1656;
-            let c1658: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1535;
-            let c1659: T = c1630 * c1658;
-            let c1660: T = c1604 + c1659;
-            let c1661: T = c52 * c1658;
-            let c1662: T = c1606 + c1661;
-            let c1663: T = c1556 * c1658;
-            let c1664: T = c1608 + c1663;
-            let c1665: T = c112 * c1658;
-            let c1666: T = c1610 + c1665;
-            let c1667: T = c1557 * c1658;
-            let c1668: T = c1612 + c1667;
-            let c1669: T = c1535 * c1658;
-            let c1670: T = c1614 + c1669;
-            let c1671: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1559;
-            let c1672: T = c1630 * c1671;
-            let c1673: T = c1617 + c1672;
-            let c1674: T = c52 * c1671;
-            let c1675: T = c1619 + c1674;
-            let c1676: T = c1556 * c1671;
-            let c1677: T = c1621 + c1676;
-            let c1678: T = c112 * c1671;
-            let c1679: T = c1623 + c1678;
-            let c1680: T = c1557 * c1671;
-            let c1681: T = c1625 + c1680;
-            let c1682: T = c1535 * c1671;
-            let c1683: T = c1627 + c1682;
-            let c1684: T = c1559 * c1671;
-            let c1685: T = c1629 + c1684;
-            let c1686: T = c1519 - c1524;
-            let c1687: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1686;
-            let c1688: T = c1636 + c1687;
-            let c1689: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c1640;
-            let c1690: T = c1649 + c1687;
-            let c1691: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c1653;
-            let c1692: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c1657;
-            let c1693: T = <T as ::mpc_runtime::Scalar>::constant(0.7999999999999999)
-                * c1686;
-            let c1694: T = c1673 + c1693;
-            let c1696: T = c1677 + <T as ::mpc_runtime::Scalar>::constant(0.08);
-            let c1697: T = c1681 + <T as ::mpc_runtime::Scalar>::constant(0.08);
-            let c1699: T = c1685
-                + <T as ::mpc_runtime::Scalar>::constant(0.6399999999999999);
-            let c1700: T = self.jac[10usize][0usize];
-            let c1701: T = self.jac[10usize][1usize];
-            let c1702: T = self.jac[10usize][2usize];
-            let c1703: T = self.jac[10usize][3usize];
-            let c1704: T = self.jac[10usize][4usize];
-            let c1705: T = self.jac[10usize][5usize];
-            let c1706: T = self.obs[10usize][0usize];
-            let c1707: T = self.obs[10usize][1usize];
-            let c1708: T = self.obs[10usize][2usize];
-            let c1709: T = self.obs_jac[10usize][0usize];
-            let c1710: T = self.obs_jac[10usize][1usize];
-            let c1711: T = reference.track[10usize][0usize];
-            let c1712: T = reference.track[10usize][1usize];
-            let c1713: T = reference.track[10usize][2usize];
-            let c1714: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1700;
+            let c1559: T = c1538 + c1521 * T::constant(0.7999999999999999);
+            let c1574: T = self.obs[9][0] - reference.track[9][0];
+            let c1578: T = T::constant(20.0) * c1541;
+            let c1591: T = T::constant(20.0) * c1542;
+            let c1602: T = T::constant(20.0) * c1528;
+            let c1615: T = T::constant(20.0) * c1544;
+            let c1630: T = self.obs[9][1] - reference.track[9][1];
+            let c1634: T = T::constant(20.0) * c1556;
+            let c1647: T = T::constant(20.0) * c1557;
+            let c1658: T = T::constant(20.0) * c1535;
+            let c1671: T = T::constant(20.0) * c1559;
+            let c1686: T = self.obs[9][2] - reference.track[9][2];
+            let c1687: T = T::constant(0.1) * c1686;
+            let c1700: T = self.jac[10][0];
+            let c1701: T = self.jac[10][1];
+            let c1709: T = self.obs_jac[10][0];
+            let c1710: T = self.obs_jac[10][1];
+            let c1714: T = T::constant(0.1) * c1700;
             let c1715: T = c1526 + c1714;
             let c1716: T = c1527 + c1714;
-            let c1717: T = c1528 + c1702;
-            let c1718: T = <T as ::mpc_runtime::Scalar>::constant(0.7999999999999999)
-                * c1700;
-            let c1719: T = c1531 + c1718;
-            let c1720: T = c1703 + c1719;
-            let c1721: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1701;
+            let c1717: T = c1528 + self.jac[10][2];
+            let c1720: T = self.jac[10][3]
+                + (c1531 + T::constant(0.7999999999999999) * c1700);
+            let c1721: T = T::constant(0.1) * c1701;
             let c1722: T = c1533 + c1721;
             let c1723: T = c1534 + c1721;
-            let c1724: T = c1535 + c1704;
-            let c1725: T = <T as ::mpc_runtime::Scalar>::constant(0.7999999999999999)
-                * c1701;
-            let c1726: T = c1538 + c1725;
-            let c1727: T = c1705 + c1726;
-            let c1729: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1709;
+            let c1724: T = c1535 + self.jac[10][4];
+            let c1727: T = self.jac[10][5]
+                + (c1538 + T::constant(0.7999999999999999) * c1701);
+            let c1729: T = T::constant(0.1) * c1709;
             let c1730: T = c1715 + c1729;
             let c1731: T = c1716 + c1729;
-            let c1732: T = c1709
-                * <T as ::mpc_runtime::Scalar>::constant(0.8999999999999999);
-            let c1733: T = c1720 + c1732;
-            let c1744: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1710;
+            let c1733: T = c1720 + c1709 * T::constant(0.8999999999999999);
+            let c1744: T = T::constant(0.1) * c1710;
             let c1745: T = c1722 + c1744;
             let c1746: T = c1723 + c1744;
-            let c1747: T = c1710
-                * <T as ::mpc_runtime::Scalar>::constant(0.8999999999999999);
-            let c1748: T = c1727 + c1747;
-            let c1763: T = c1706 - c1711;
-            let c1764: T = c79 * c1763;
-            let c1765: T = c1632 + c1764;
-            let c1766: T = c82 + c1633;
-            let c1767: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1730;
-            let c1768: T = c1763 * c1767;
-            let c1769: T = c1688 + c1768;
-            let c1770: T = c50 * c1767;
-            let c1771: T = c1638 + c1770;
-            let c1772: T = c1730 * c1767;
-            let c1773: T = c1689 + c1772;
-            let c1774: T = c160 * c1763;
-            let c1775: T = c1642 + c1774;
-            let c1776: T = c163 + c1643;
-            let c1777: T = c160 * c1730;
-            let c1778: T = c1645 + c1777;
-            let c1779: T = c166 + c1646;
-            let c1780: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1731;
-            let c1781: T = c1763 * c1780;
-            let c1782: T = c1690 + c1781;
-            let c1783: T = c50 * c1780;
-            let c1784: T = c1651 + c1783;
-            let c1785: T = c1730 * c1780;
-            let c1786: T = c1691 + c1785;
-            let c1787: T = c110 * c1780;
-            let c1788: T = c1655 + c1787;
-            let c1789: T = c1731 * c1780;
-            let c1790: T = c1692 + c1789;
-            let c1791: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1717;
-            let c1792: T = c1763 * c1791;
-            let c1793: T = c1660 + c1792;
-            let c1794: T = c50 * c1791;
-            let c1795: T = c1662 + c1794;
-            let c1796: T = c1730 * c1791;
-            let c1797: T = c1664 + c1796;
-            let c1798: T = c110 * c1791;
-            let c1799: T = c1666 + c1798;
-            let c1800: T = c1731 * c1791;
-            let c1801: T = c1668 + c1800;
-            let c1802: T = c1717 * c1791;
-            let c1803: T = c1670 + c1802;
-            let c1804: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1733;
-            let c1805: T = c1763 * c1804;
-            let c1806: T = c1694 + c1805;
-            let c1807: T = c50 * c1804;
-            let c1808: T = c1675 + c1807;
-            let c1809: T = c1730 * c1804;
-            let c1810: T = c1696 + c1809;
-            let c1811: T = c110 * c1804;
-            let c1812: T = c1679 + c1811;
-            let c1813: T = c1731 * c1804;
-            let c1814: T = c1697 + c1813;
-            let c1815: T = c1717 * c1804;
-            let c1816: T = c1683 + c1815;
-            let c1817: T = c1733 * c1804;
-            let c1818: T = c1699 + c1817;
-            let c1819: T = c1707 - c1712;
-            let c1820: T = c91 * c1819;
-            let c1821: T = c1765 + c1820;
-            let c1822: T = c94 + c1766;
-            let c1823: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1745;
-            let c1824: T = c1819 * c1823;
-            let c1825: T = c1769 + c1824;
-            let c1826: T = c52 * c1823;
-            let c1827: T = c1771 + c1826;
-            let c1828: T = c1745 * c1823;
-            let c1829: T = c1773 + c1828;
-            let c1830: T = c188 * c1819;
-            let c1831: T = c1775 + c1830;
-            let c1832: T = c191 + c1776;
-            let c1833: T = c188 * c1745;
-            let c1834: T = c1778 + c1833;
-            let c1835: T = c195 + c1779;
-            let c1836: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1746;
-            let c1837: T = c1819 * c1836;
-            let c1838: T = c1782 + c1837;
-            let c1839: T = c52 * c1836;
-            let c1840: T = c1784 + c1839;
-            let c1841: T = c1745 * c1836;
-            let c1842: T = c1786 + c1841;
-            let c1843: T = c112 * c1836;
-            let c1844: T = c1788 + c1843;
-            let c1845: T = c1746 * c1836;
-            let c1846: T = c1790 + c1845;
-            let c1847: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1724;
-            let c1848: T = c1819 * c1847;
-            let c1849: T = c1793 + c1848;
-            let c1850: T = c52 * c1847;
-            let c1851: T = c1795 + c1850;
-            let c1852: T = c1745 * c1847;
-            let c1853: T = c1797 + c1852;
-            let c1854: T = c112 * c1847;
-            let c1855: T = c1799 + c1854;
-            let c1856: T = c1746 * c1847;
-            let c1857: T = c1801 + c1856;
-            let c1858: T = c1724 * c1847;
-            let c1859: T = c1803 + c1858;
-            let c1860: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1748;
-            let c1861: T = c1819 * c1860;
-            let c1862: T = c1806 + c1861;
-            let c1863: T = c52 * c1860;
-            let c1864: T = c1808 + c1863;
-            let c1865: T = c1745 * c1860;
-            let c1866: T = c1810 + c1865;
-            let c1867: T = c112 * c1860;
-            let c1868: T = c1812 + c1867;
-            let c1869: T = c1746 * c1860;
-            let c1870: T = c1814 + c1869;
-            let c1871: T = c1724 * c1860;
-            let c1872: T = c1816 + c1871;
-            let c1873: T = c1748 * c1860;
-            let c1874: T = c1818 + c1873;
-            let c1875: T = c1708 - c1713;
-            let c1876: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1875;
-            let c1877: T = c1825 + c1876;
-            let c1878: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c1829;
-            let c1879: T = c1838 + c1876;
-            let c1880: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c1842;
-            let c1881: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c1846;
-            let c1882: T = <T as ::mpc_runtime::Scalar>::constant(0.8999999999999999)
-                * c1875;
-            let c1883: T = c1862 + c1882;
-            let c1885: T = c1866 + <T as ::mpc_runtime::Scalar>::constant(0.09);
-            let c1886: T = c1870 + <T as ::mpc_runtime::Scalar>::constant(0.09);
-            let c1888: T = c1874
-                + <T as ::mpc_runtime::Scalar>::constant(0.8099999999999998);
-            let c1889: T = self.jac[11usize][0usize];
-            let c1890: T = self.jac[11usize][1usize];
-            let c1891: T = self.jac[11usize][2usize];
-            let c1892: T = self.jac[11usize][3usize];
-            let c1893: T = self.jac[11usize][4usize];
-            let c1894: T = self.jac[11usize][5usize];
-            let c1895: T = self.obs[11usize][0usize];
-            let c1896: T = self.obs[11usize][1usize];
-            let c1897: T = self.obs[11usize][2usize];
-            let c1898: T = self.obs_jac[11usize][0usize];
-            let c1899: T = self.obs_jac[11usize][1usize];
-            let c1900: T = reference.track[11usize][0usize];
-            let c1901: T = reference.track[11usize][1usize];
-            let c1902: T = reference.track[11usize][2usize];
-            let c1903: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1889;
+            let c1748: T = c1727 + c1710 * T::constant(0.8999999999999999);
+            let c1763: T = self.obs[10][0] - reference.track[10][0];
+            let c1767: T = T::constant(20.0) * c1730;
+            let c1780: T = T::constant(20.0) * c1731;
+            let c1791: T = T::constant(20.0) * c1717;
+            let c1804: T = T::constant(20.0) * c1733;
+            let c1819: T = self.obs[10][1] - reference.track[10][1];
+            let c1823: T = T::constant(20.0) * c1745;
+            let c1836: T = T::constant(20.0) * c1746;
+            let c1847: T = T::constant(20.0) * c1724;
+            let c1860: T = T::constant(20.0) * c1748;
+            let c1875: T = self.obs[10][2] - reference.track[10][2];
+            let c1876: T = T::constant(0.1) * c1875;
+            let c1889: T = self.jac[11][0];
+            let c1890: T = self.jac[11][1];
+            let c1898: T = self.obs_jac[11][0];
+            let c1899: T = self.obs_jac[11][1];
+            let c1903: T = T::constant(0.1) * c1889;
             let c1904: T = c1715 + c1903;
             let c1905: T = c1716 + c1903;
-            let c1906: T = c1717 + c1891;
-            let c1907: T = <T as ::mpc_runtime::Scalar>::constant(0.8999999999999999)
-                * c1889;
-            let c1908: T = c1720 + c1907;
-            let c1909: T = c1892 + c1908;
-            let c1910: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1890;
+            let c1906: T = c1717 + self.jac[11][2];
+            let c1909: T = self.jac[11][3]
+                + (c1720 + T::constant(0.8999999999999999) * c1889);
+            let c1910: T = T::constant(0.1) * c1890;
             let c1911: T = c1722 + c1910;
             let c1912: T = c1723 + c1910;
-            let c1913: T = c1724 + c1893;
-            let c1914: T = <T as ::mpc_runtime::Scalar>::constant(0.8999999999999999)
-                * c1890;
-            let c1915: T = c1727 + c1914;
-            let c1916: T = c1894 + c1915;
-            let c1918: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1898;
+            let c1913: T = c1724 + self.jac[11][4];
+            let c1916: T = self.jac[11][5]
+                + (c1727 + T::constant(0.8999999999999999) * c1890);
+            let c1918: T = T::constant(0.1) * c1898;
             let c1919: T = c1904 + c1918;
             let c1920: T = c1905 + c1918;
-            let c1921: T = c1898
-                * <T as ::mpc_runtime::Scalar>::constant(0.9999999999999999);
-            let c1922: T = c1909 + c1921;
-            let c1933: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c1899;
+            let c1922: T = c1909 + c1898 * T::constant(0.9999999999999999);
+            let c1933: T = T::constant(0.1) * c1899;
             let c1934: T = c1911 + c1933;
             let c1935: T = c1912 + c1933;
-            let c1936: T = c1899
-                * <T as ::mpc_runtime::Scalar>::constant(0.9999999999999999);
-            let c1937: T = c1916 + c1936;
-            let c1952: T = c1895 - c1900;
-            let c1953: T = c79 * c1952;
-            let c1954: T = c1821 + c1953;
-            let c1955: T = c82 + c1822;
-            let c1956: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1919;
-            let c1957: T = c1952 * c1956;
-            let c1958: T = c1877 + c1957;
-            let c1959: T = c50 * c1956;
-            let c1960: T = c1827 + c1959;
-            let c1961: T = c1919 * c1956;
-            let c1962: T = c1878 + c1961;
-            let c1963: T = c160 * c1952;
-            let c1964: T = c1831 + c1963;
-            let c1965: T = c163 + c1832;
-            let c1966: T = c160 * c1919;
-            let c1967: T = c1834 + c1966;
-            let c1968: T = c166 + c1835;
-            let c1969: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1920;
-            let c1970: T = c1952 * c1969;
-            let c1971: T = c1879 + c1970;
-            let c1972: T = c50 * c1969;
-            let c1973: T = c1840 + c1972;
-            let c1974: T = c1919 * c1969;
-            let c1975: T = c1880 + c1974;
-            let c1976: T = c110 * c1969;
-            let c1977: T = c1844 + c1976;
-            let c1978: T = c1920 * c1969;
-            let c1979: T = c1881 + c1978;
-            let c1980: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1906;
-            let c1981: T = c1952 * c1980;
-            let c1982: T = c1849 + c1981;
-            let c1983: T = c50 * c1980;
-            let c1984: T = c1851 + c1983;
-            let c1985: T = c1919 * c1980;
-            let c1986: T = c1853 + c1985;
-            let c1987: T = c110 * c1980;
-            let c1988: T = c1855 + c1987;
-            let c1989: T = c1920 * c1980;
-            let c1990: T = c1857 + c1989;
-            let c1991: T = c1906 * c1980;
-            let c1992: T = c1859 + c1991;
-            let c1993: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1922;
-            let c1994: T = c1952 * c1993;
-            let c1995: T = c1883 + c1994;
-            let c1996: T = c50 * c1993;
-            let c1997: T = c1864 + c1996;
-            let c1998: T = c1919 * c1993;
-            let c1999: T = c1885 + c1998;
-            let c2000: T = c110 * c1993;
-            let c2001: T = c1868 + c2000;
-            let c2002: T = c1920 * c1993;
-            let c2003: T = c1886 + c2002;
-            let c2004: T = c1906 * c1993;
-            let c2005: T = c1872 + c2004;
-            let c2006: T = c1922 * c1993;
-            let c2007: T = c1888 + c2006;
-            let c2008: T = c1896 - c1901;
-            let c2009: T = c91 * c2008;
-            let c2010: T = c1954 + c2009;
-            let c2011: T = c94 + c1955;
-            let c2012: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1934;
-            let c2013: T = c2008 * c2012;
-            let c2014: T = c1958 + c2013;
-            let c2015: T = c52 * c2012;
-            let c2016: T = c1960 + c2015;
-            let c2017: T = c1934 * c2012;
-            let c2018: T = c1962 + c2017;
-            let c2019: T = c188 * c2008;
-            let c2020: T = c1964 + c2019;
-            let c2021: T = c191 + c1965;
-            let c2022: T = c188 * c1934;
-            let c2023: T = c1967 + c2022;
-            let c2024: T = c195 + c1968;
-            let c2025: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1935;
-            let c2026: T = c2008 * c2025;
-            let c2027: T = c1971 + c2026;
-            let c2028: T = c52 * c2025;
-            let c2029: T = c1973 + c2028;
-            let c2030: T = c1934 * c2025;
-            let c2031: T = c1975 + c2030;
-            let c2032: T = c112 * c2025;
-            let c2033: T = c1977 + c2032;
-            let c2034: T = c1935 * c2025;
-            let c2035: T = c1979 + c2034;
-            let c2036: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1913;
-            let c2037: T = c2008 * c2036;
-            let c2038: T = c1982 + c2037;
-            let c2039: T = c52 * c2036;
-            let c2040: T = c1984 + c2039;
-            let c2041: T = c1934 * c2036;
-            let c2042: T = c1986 + c2041;
-            let c2043: T = c112 * c2036;
-            let c2044: T = c1988 + c2043;
-            let c2045: T = c1935 * c2036;
-            let c2046: T = c1990 + c2045;
-            let c2047: T = c1913 * c2036;
-            let c2048: T = c1992 + c2047;
-            let c2049: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c1937;
-            let c2050: T = c2008 * c2049;
-            let c2051: T = c1995 + c2050;
-            let c2052: T = c52 * c2049;
-            let c2053: T = c1997 + c2052;
-            let c2054: T = c1934 * c2049;
-            let c2055: T = c1999 + c2054;
-            let c2056: T = c112 * c2049;
-            let c2057: T = c2001 + c2056;
-            let c2058: T = c1935 * c2049;
-            let c2059: T = c2003 + c2058;
-            let c2060: T = c1913 * c2049;
-            let c2061: T = c2005 + c2060;
-            let c2062: T = c1937 * c2049;
-            let c2063: T = c2007 + c2062;
-            let c2064: T = c1897 - c1902;
-            let c2065: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2064;
-            let c2066: T = c2014 + c2065;
-            let c2067: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c2018;
-            let c2068: T = c2027 + c2065;
-            let c2069: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c2031;
-            let c2070: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c2035;
-            let c2071: T = <T as ::mpc_runtime::Scalar>::constant(0.9999999999999999)
-                * c2064;
-            let c2072: T = c2051 + c2071;
-            let c2074: T = c2055
-                + <T as ::mpc_runtime::Scalar>::constant(0.09999999999999999);
-            let c2075: T = c2059
-                + <T as ::mpc_runtime::Scalar>::constant(0.09999999999999999);
-            let c2077: T = c2063
-                + <T as ::mpc_runtime::Scalar>::constant(0.9999999999999998);
-            let c2078: T = self.jac[12usize][0usize];
-            let c2079: T = self.jac[12usize][1usize];
-            let c2080: T = self.jac[12usize][2usize];
-            let c2081: T = self.jac[12usize][3usize];
-            let c2082: T = self.jac[12usize][4usize];
-            let c2083: T = self.jac[12usize][5usize];
-            let c2084: T = self.obs[12usize][0usize];
-            let c2085: T = self.obs[12usize][1usize];
-            let c2086: T = self.obs[12usize][2usize];
-            let c2087: T = self.obs_jac[12usize][0usize];
-            let c2088: T = self.obs_jac[12usize][1usize];
-            let c2089: T = reference.track[12usize][0usize];
-            let c2090: T = reference.track[12usize][1usize];
-            let c2091: T = reference.track[12usize][2usize];
-            let c2092: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2078;
+            let c1937: T = c1916 + c1899 * T::constant(0.9999999999999999);
+            let c1952: T = self.obs[11][0] - reference.track[11][0];
+            let c1956: T = T::constant(20.0) * c1919;
+            let c1969: T = T::constant(20.0) * c1920;
+            let c1980: T = T::constant(20.0) * c1906;
+            let c1993: T = T::constant(20.0) * c1922;
+            let c2008: T = self.obs[11][1] - reference.track[11][1];
+            let c2012: T = T::constant(20.0) * c1934;
+            let c2025: T = T::constant(20.0) * c1935;
+            let c2036: T = T::constant(20.0) * c1913;
+            let c2049: T = T::constant(20.0) * c1937;
+            let c2064: T = self.obs[11][2] - reference.track[11][2];
+            let c2065: T = T::constant(0.1) * c2064;
+            let c2078: T = self.jac[12][0];
+            let c2079: T = self.jac[12][1];
+            let c2087: T = self.obs_jac[12][0];
+            let c2088: T = self.obs_jac[12][1];
+            let c2092: T = T::constant(0.1) * c2078;
             let c2093: T = c1904 + c2092;
             let c2094: T = c1905 + c2092;
-            let c2095: T = c1906 + c2080;
-            let c2096: T = <T as ::mpc_runtime::Scalar>::constant(0.9999999999999999)
-                * c2078;
-            let c2097: T = c1909 + c2096;
-            let c2098: T = c2081 + c2097;
-            let c2099: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2079;
+            let c2095: T = c1906 + self.jac[12][2];
+            let c2098: T = self.jac[12][3]
+                + (c1909 + T::constant(0.9999999999999999) * c2078);
+            let c2099: T = T::constant(0.1) * c2079;
             let c2100: T = c1911 + c2099;
             let c2101: T = c1912 + c2099;
-            let c2102: T = c1913 + c2082;
-            let c2103: T = <T as ::mpc_runtime::Scalar>::constant(0.9999999999999999)
-                * c2079;
-            let c2104: T = c1916 + c2103;
-            let c2105: T = c2083 + c2104;
-            let c2107: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2087;
+            let c2102: T = c1913 + self.jac[12][4];
+            let c2105: T = self.jac[12][5]
+                + (c1916 + T::constant(0.9999999999999999) * c2079);
+            let c2107: T = T::constant(0.1) * c2087;
             let c2108: T = c2093 + c2107;
             let c2109: T = c2094 + c2107;
-            let c2110: T = c2087
-                * <T as ::mpc_runtime::Scalar>::constant(1.0999999999999999);
-            let c2111: T = c2098 + c2110;
-            let c2122: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2088;
+            let c2111: T = c2098 + c2087 * T::constant(1.0999999999999999);
+            let c2122: T = T::constant(0.1) * c2088;
             let c2123: T = c2100 + c2122;
             let c2124: T = c2101 + c2122;
-            let c2125: T = c2088
-                * <T as ::mpc_runtime::Scalar>::constant(1.0999999999999999);
-            let c2126: T = c2105 + c2125;
-            let c2141: T = c2084 - c2089;
-            let c2142: T = c79 * c2141;
-            let c2143: T = c2010 + c2142;
-            let c2144: T = c82 + c2011;
-            let c2145: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2108;
-            let c2146: T = c2141 * c2145;
-            let c2147: T = c2066 + c2146;
-            let c2148: T = c50 * c2145;
-            let c2149: T = c2016 + c2148;
-            let c2150: T = c2108 * c2145;
-            let c2151: T = c2067 + c2150;
-            let c2152: T = c160 * c2141;
-            let c2153: T = c2020 + c2152;
-            let c2154: T = c163 + c2021;
-            let c2155: T = c160 * c2108;
-            let c2156: T = c2023 + c2155;
-            let c2157: T = c166 + c2024;
-            let c2158: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2109;
-            let c2159: T = c2141 * c2158;
-            let c2160: T = c2068 + c2159;
-            let c2161: T = c50 * c2158;
-            let c2162: T = c2029 + c2161;
-            let c2163: T = c2108 * c2158;
-            let c2164: T = c2069 + c2163;
-            let c2165: T = c110 * c2158;
-            let c2166: T = c2033 + c2165;
-            let c2167: T = c2109 * c2158;
-            let c2168: T = c2070 + c2167;
-            let c2169: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2095;
-            let c2170: T = c2141 * c2169;
-            let c2171: T = c2038 + c2170;
-            let c2172: T = c50 * c2169;
-            let c2173: T = c2040 + c2172;
-            let c2174: T = c2108 * c2169;
-            let c2175: T = c2042 + c2174;
-            let c2176: T = c110 * c2169;
-            let c2177: T = c2044 + c2176;
-            let c2178: T = c2109 * c2169;
-            let c2179: T = c2046 + c2178;
-            let c2180: T = c2095 * c2169;
-            let c2181: T = c2048 + c2180;
-            let c2182: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2111;
-            let c2183: T = c2141 * c2182;
-            let c2184: T = c2072 + c2183;
-            let c2185: T = c50 * c2182;
-            let c2186: T = c2053 + c2185;
-            let c2187: T = c2108 * c2182;
-            let c2188: T = c2074 + c2187;
-            let c2189: T = c110 * c2182;
-            let c2190: T = c2057 + c2189;
-            let c2191: T = c2109 * c2182;
-            let c2192: T = c2075 + c2191;
-            let c2193: T = c2095 * c2182;
-            let c2194: T = c2061 + c2193;
-            let c2195: T = c2111 * c2182;
-            let c2196: T = c2077 + c2195;
-            let c2197: T = c2085 - c2090;
-            let c2198: T = c91 * c2197;
-            let c2199: T = c2143 + c2198;
-            let c2200: T = c94 + c2144;
-            let c2201: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2123;
-            let c2202: T = c2197 * c2201;
-            let c2203: T = c2147 + c2202;
-            let c2204: T = c52 * c2201;
-            let c2205: T = c2149 + c2204;
-            let c2206: T = c2123 * c2201;
-            let c2207: T = c2151 + c2206;
-            let c2208: T = c188 * c2197;
-            let c2209: T = c2153 + c2208;
-            let c2210: T = c191 + c2154;
-            let c2211: T = c188 * c2123;
-            let c2212: T = c2156 + c2211;
-            let c2213: T = c195 + c2157;
-            let c2214: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2124;
-            let c2215: T = c2197 * c2214;
-            let c2216: T = c2160 + c2215;
-            let c2217: T = c52 * c2214;
-            let c2218: T = c2162 + c2217;
-            let c2219: T = c2123 * c2214;
-            let c2220: T = c2164 + c2219;
-            let c2221: T = c112 * c2214;
-            let c2222: T = c2166 + c2221;
-            let c2223: T = c2124 * c2214;
-            let c2224: T = c2168 + c2223;
-            let c2225: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2102;
-            let c2226: T = c2197 * c2225;
-            let c2227: T = c2171 + c2226;
-            let c2228: T = c52 * c2225;
-            let c2229: T = c2173 + c2228;
-            let c2230: T = c2123 * c2225;
-            let c2231: T = c2175 + c2230;
-            let c2232: T = c112 * c2225;
-            let c2233: T = c2177 + c2232;
-            let c2234: T = c2124 * c2225;
-            let c2235: T = c2179 + c2234;
-            let c2236: T = c2102 * c2225;
-            let c2237: T = c2181 + c2236;
-            let c2238: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2126;
-            let c2239: T = c2197 * c2238;
-            let c2240: T = c2184 + c2239;
-            let c2241: T = c52 * c2238;
-            let c2242: T = c2186 + c2241;
-            let c2243: T = c2123 * c2238;
-            let c2244: T = c2188 + c2243;
-            let c2245: T = c112 * c2238;
-            let c2246: T = c2190 + c2245;
-            let c2247: T = c2124 * c2238;
-            let c2248: T = c2192 + c2247;
-            let c2249: T = c2102 * c2238;
-            let c2250: T = c2194 + c2249;
-            let c2251: T = c2126 * c2238;
-            let c2252: T = c2196 + c2251;
-            let c2253: T = c2086 - c2091;
-            let c2254: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2253;
-            let c2255: T = c2203 + c2254;
-            let c2256: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c2207;
-            let c2257: T = c2216 + c2254;
-            let c2258: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c2220;
-            let c2259: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c2224;
-            let c2260: T = <T as ::mpc_runtime::Scalar>::constant(1.0999999999999999)
-                * c2253;
-            let c2261: T = c2240 + c2260;
-            let c2263: T = c2244
-                + <T as ::mpc_runtime::Scalar>::constant(0.10999999999999999);
-            let c2264: T = c2248
-                + <T as ::mpc_runtime::Scalar>::constant(0.10999999999999999);
-            let c2266: T = c2252
-                + <T as ::mpc_runtime::Scalar>::constant(1.2099999999999997);
-            let c2267: T = self.jac[13usize][0usize];
-            let c2268: T = self.jac[13usize][1usize];
-            let c2269: T = self.jac[13usize][2usize];
-            let c2270: T = self.jac[13usize][3usize];
-            let c2271: T = self.jac[13usize][4usize];
-            let c2272: T = self.jac[13usize][5usize];
-            let c2273: T = self.obs[13usize][0usize];
-            let c2274: T = self.obs[13usize][1usize];
-            let c2275: T = self.obs[13usize][2usize];
-            let c2276: T = self.obs_jac[13usize][0usize];
-            let c2277: T = self.obs_jac[13usize][1usize];
-            let c2278: T = reference.track[13usize][0usize];
-            let c2279: T = reference.track[13usize][1usize];
-            let c2280: T = reference.track[13usize][2usize];
-            let c2281: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2267;
+            let c2126: T = c2105 + c2088 * T::constant(1.0999999999999999);
+            let c2141: T = self.obs[12][0] - reference.track[12][0];
+            let c2145: T = T::constant(20.0) * c2108;
+            let c2158: T = T::constant(20.0) * c2109;
+            let c2169: T = T::constant(20.0) * c2095;
+            let c2182: T = T::constant(20.0) * c2111;
+            let c2197: T = self.obs[12][1] - reference.track[12][1];
+            let c2201: T = T::constant(20.0) * c2123;
+            let c2214: T = T::constant(20.0) * c2124;
+            let c2225: T = T::constant(20.0) * c2102;
+            let c2238: T = T::constant(20.0) * c2126;
+            let c2253: T = self.obs[12][2] - reference.track[12][2];
+            let c2254: T = T::constant(0.1) * c2253;
+            let c2267: T = self.jac[13][0];
+            let c2268: T = self.jac[13][1];
+            let c2276: T = self.obs_jac[13][0];
+            let c2277: T = self.obs_jac[13][1];
+            let c2281: T = T::constant(0.1) * c2267;
             let c2282: T = c2093 + c2281;
             let c2283: T = c2094 + c2281;
-            let c2284: T = c2095 + c2269;
-            let c2285: T = <T as ::mpc_runtime::Scalar>::constant(1.0999999999999999)
-                * c2267;
-            let c2286: T = c2098 + c2285;
-            let c2287: T = c2270 + c2286;
-            let c2288: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2268;
+            let c2284: T = c2095 + self.jac[13][2];
+            let c2287: T = self.jac[13][3]
+                + (c2098 + T::constant(1.0999999999999999) * c2267);
+            let c2288: T = T::constant(0.1) * c2268;
             let c2289: T = c2100 + c2288;
             let c2290: T = c2101 + c2288;
-            let c2291: T = c2102 + c2271;
-            let c2292: T = <T as ::mpc_runtime::Scalar>::constant(1.0999999999999999)
-                * c2268;
-            let c2293: T = c2105 + c2292;
-            let c2294: T = c2272 + c2293;
-            let c2296: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2276;
+            let c2291: T = c2102 + self.jac[13][4];
+            let c2294: T = self.jac[13][5]
+                + (c2105 + T::constant(1.0999999999999999) * c2268);
+            let c2296: T = T::constant(0.1) * c2276;
             let c2297: T = c2282 + c2296;
             let c2298: T = c2283 + c2296;
-            let c2299: T = c2276 * <T as ::mpc_runtime::Scalar>::constant(1.2);
-            let c2300: T = c2287 + c2299;
-            let c2311: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2277;
+            let c2300: T = c2287 + c2276 * T::constant(1.2);
+            let c2311: T = T::constant(0.1) * c2277;
             let c2312: T = c2289 + c2311;
             let c2313: T = c2290 + c2311;
-            let c2314: T = c2277 * <T as ::mpc_runtime::Scalar>::constant(1.2);
-            let c2315: T = c2294 + c2314;
-            let c2330: T = c2273 - c2278;
-            let c2331: T = c79 * c2330;
-            let c2332: T = c2199 + c2331;
-            let c2333: T = c82 + c2200;
-            let c2334: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2297;
-            let c2335: T = c2330 * c2334;
-            let c2336: T = c2255 + c2335;
-            let c2337: T = c50 * c2334;
-            let c2338: T = c2205 + c2337;
-            let c2339: T = c2297 * c2334;
-            let c2340: T = c2256 + c2339;
-            let c2341: T = c160 * c2330;
-            let c2342: T = c2209 + c2341;
-            let c2343: T = c163 + c2210;
-            let c2344: T = c160 * c2297;
-            let c2345: T = c2212 + c2344;
-            let c2346: T = c166 + c2213;
-            let c2347: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2298;
-            let c2348: T = c2330 * c2347;
-            let c2349: T = c2257 + c2348;
-            let c2350: T = c50 * c2347;
-            let c2351: T = c2218 + c2350;
-            let c2352: T = c2297 * c2347;
-            let c2353: T = c2258 + c2352;
-            let c2354: T = c110 * c2347;
-            let c2355: T = c2222 + c2354;
-            let c2356: T = c2298 * c2347;
-            let c2357: T = c2259 + c2356;
-            let c2358: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2284;
-            let c2359: T = c2330 * c2358;
-            let c2360: T = c2227 + c2359;
-            let c2361: T = c50 * c2358;
-            let c2362: T = c2229 + c2361;
-            let c2363: T = c2297 * c2358;
-            let c2364: T = c2231 + c2363;
-            let c2365: T = c110 * c2358;
-            let c2366: T = c2233 + c2365;
-            let c2367: T = c2298 * c2358;
-            let c2368: T = c2235 + c2367;
-            let c2369: T = c2284 * c2358;
-            let c2370: T = c2237 + c2369;
-            let c2371: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2300;
-            let c2372: T = c2330 * c2371;
-            let c2373: T = c2261 + c2372;
-            let c2374: T = c50 * c2371;
-            let c2375: T = c2242 + c2374;
-            let c2376: T = c2297 * c2371;
-            let c2377: T = c2263 + c2376;
-            let c2378: T = c110 * c2371;
-            let c2379: T = c2246 + c2378;
-            let c2380: T = c2298 * c2371;
-            let c2381: T = c2264 + c2380;
-            let c2382: T = c2284 * c2371;
-            let c2383: T = c2250 + c2382;
-            let c2384: T = c2300 * c2371;
-            let c2385: T = c2266 + c2384;
-            let c2386: T = c2274 - c2279;
-            let c2387: T = c91 * c2386;
-            let c2388: T = c2332 + c2387;
-            let c2389: T = c94 + c2333;
-            let c2390: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2312;
-            let c2391: T = c2386 * c2390;
-            let c2392: T = c2336 + c2391;
-            let c2393: T = c52 * c2390;
-            let c2394: T = c2338 + c2393;
-            let c2395: T = c2312 * c2390;
-            let c2396: T = c2340 + c2395;
-            let c2397: T = c188 * c2386;
-            let c2398: T = c2342 + c2397;
-            let c2399: T = c191 + c2343;
-            let c2400: T = c188 * c2312;
-            let c2401: T = c2345 + c2400;
-            let c2402: T = c195 + c2346;
-            let c2403: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2313;
-            let c2404: T = c2386 * c2403;
-            let c2405: T = c2349 + c2404;
-            let c2406: T = c52 * c2403;
-            let c2407: T = c2351 + c2406;
-            let c2408: T = c2312 * c2403;
-            let c2409: T = c2353 + c2408;
-            let c2410: T = c112 * c2403;
-            let c2411: T = c2355 + c2410;
-            let c2412: T = c2313 * c2403;
-            let c2413: T = c2357 + c2412;
-            let c2414: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2291;
-            let c2415: T = c2386 * c2414;
-            let c2416: T = c2360 + c2415;
-            let c2417: T = c52 * c2414;
-            let c2418: T = c2362 + c2417;
-            let c2419: T = c2312 * c2414;
-            let c2420: T = c2364 + c2419;
-            let c2421: T = c112 * c2414;
-            let c2422: T = c2366 + c2421;
-            let c2423: T = c2313 * c2414;
-            let c2424: T = c2368 + c2423;
-            let c2425: T = c2291 * c2414;
-            let c2426: T = c2370 + c2425;
-            let c2427: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2315;
-            let c2428: T = c2386 * c2427;
-            let c2429: T = c2373 + c2428;
-            let c2430: T = c52 * c2427;
-            let c2431: T = c2375 + c2430;
-            let c2432: T = c2312 * c2427;
-            let c2433: T = c2377 + c2432;
-            let c2434: T = c112 * c2427;
-            let c2435: T = c2379 + c2434;
-            let c2436: T = c2313 * c2427;
-            let c2437: T = c2381 + c2436;
-            let c2438: T = c2291 * c2427;
-            let c2439: T = c2383 + c2438;
-            let c2440: T = c2315 * c2427;
-            let c2441: T = c2385 + c2440;
-            let c2442: T = c2275 - c2280;
-            let c2443: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2442;
-            let c2444: T = c2392 + c2443;
-            let c2445: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c2396;
-            let c2446: T = c2405 + c2443;
-            let c2447: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c2409;
-            let c2448: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c2413;
-            let c2449: T = <T as ::mpc_runtime::Scalar>::constant(1.2) * c2442;
-            let c2450: T = c2429 + c2449;
-            let c2452: T = c2433 + <T as ::mpc_runtime::Scalar>::constant(0.12);
-            let c2453: T = c2437 + <T as ::mpc_runtime::Scalar>::constant(0.12);
-            let c2455: T = c2441 + <T as ::mpc_runtime::Scalar>::constant(1.44);
-            let c2456: T = self.jac[14usize][0usize];
-            let c2457: T = self.jac[14usize][1usize];
-            let c2458: T = self.jac[14usize][2usize];
-            let c2459: T = self.jac[14usize][3usize];
-            let c2460: T = self.jac[14usize][4usize];
-            let c2461: T = self.jac[14usize][5usize];
-            let c2462: T = self.obs[14usize][0usize];
-            let c2463: T = self.obs[14usize][1usize];
-            let c2464: T = self.obs[14usize][2usize];
-            let c2465: T = self.obs_jac[14usize][0usize];
-            let c2466: T = self.obs_jac[14usize][1usize];
-            let c2467: T = reference.track[14usize][0usize];
-            let c2468: T = reference.track[14usize][1usize];
-            let c2469: T = reference.track[14usize][2usize];
-            let c2470: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2456;
-            let c2471: T = c2282 + c2470;
-            let c2472: T = c2283 + c2470;
-            let c2473: T = c2284 + c2458;
-            let c2474: T = <T as ::mpc_runtime::Scalar>::constant(1.2) * c2456;
-            let c2475: T = c2287 + c2474;
-            let c2476: T = c2459 + c2475;
-            let c2477: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2457;
-            let c2478: T = c2289 + c2477;
-            let c2479: T = c2290 + c2477;
-            let c2480: T = c2291 + c2460;
-            let c2481: T = <T as ::mpc_runtime::Scalar>::constant(1.2) * c2457;
-            let c2482: T = c2294 + c2481;
-            let c2483: T = c2461 + c2482;
-            let c2485: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2465;
-            let c2486: T = c2471 + c2485;
-            let c2487: T = c2472 + c2485;
-            let c2488: T = c2465 * <T as ::mpc_runtime::Scalar>::constant(1.3);
-            let c2489: T = c2476 + c2488;
-            let c2500: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2466;
-            let c2501: T = c2478 + c2500;
-            let c2502: T = c2479 + c2500;
-            let c2503: T = c2466 * <T as ::mpc_runtime::Scalar>::constant(1.3);
-            let c2504: T = c2483 + c2503;
-            let c2519: T = c2462 - c2467;
-            let c2520: T = c79 * c2519;
-            let c2521: T = c2388 + c2520;
-            let c2522: T = c82 + c2389;
-            let c2523: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2486;
-            let c2524: T = c2519 * c2523;
-            let c2525: T = c2444 + c2524;
-            let c2526: T = c50 * c2523;
-            let c2527: T = c2394 + c2526;
-            let c2528: T = c2486 * c2523;
-            let c2529: T = c2445 + c2528;
-            let c2530: T = c160 * c2519;
-            let c2531: T = c2398 + c2530;
-            let c2532: T = c163 + c2399;
-            let c2533: T = c160 * c2486;
-            let c2534: T = c2401 + c2533;
-            let c2535: T = c166 + c2402;
-            let c2536: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2487;
-            let c2537: T = c2519 * c2536;
-            let c2538: T = c2446 + c2537;
-            let c2539: T = c50 * c2536;
-            let c2540: T = c2407 + c2539;
-            let c2541: T = c2486 * c2536;
-            let c2542: T = c2447 + c2541;
-            let c2543: T = c110 * c2536;
-            let c2544: T = c2411 + c2543;
-            let c2545: T = c2487 * c2536;
-            let c2546: T = c2448 + c2545;
-            let c2547: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2473;
-            let c2548: T = c2519 * c2547;
-            let c2549: T = c2416 + c2548;
-            let c2550: T = c50 * c2547;
-            let c2551: T = c2418 + c2550;
-            let c2552: T = c2486 * c2547;
-            let c2553: T = c2420 + c2552;
-            let c2554: T = c110 * c2547;
-            let c2555: T = c2422 + c2554;
-            let c2556: T = c2487 * c2547;
-            let c2557: T = c2424 + c2556;
-            let c2558: T = c2473 * c2547;
-            let c2559: T = c2426 + c2558;
-            let c2560: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2489;
-            let c2561: T = c2519 * c2560;
-            let c2562: T = c2450 + c2561;
-            let c2563: T = c50 * c2560;
-            let c2564: T = c2431 + c2563;
-            let c2565: T = c2486 * c2560;
-            let c2566: T = c2452 + c2565;
-            let c2567: T = c110 * c2560;
-            let c2568: T = c2435 + c2567;
-            let c2569: T = c2487 * c2560;
-            let c2570: T = c2453 + c2569;
-            let c2571: T = c2473 * c2560;
-            let c2572: T = c2439 + c2571;
-            let c2573: T = c2489 * c2560;
-            let c2574: T = c2455 + c2573;
-            let c2575: T = c2463 - c2468;
-            let c2576: T = c91 * c2575;
-            let c2577: T = c2521 + c2576;
-            let c2578: T = c94 + c2522;
-            let c2579: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2501;
-            let c2580: T = c2575 * c2579;
-            let c2581: T = c2525 + c2580;
-            let c2582: T = c52 * c2579;
-            let c2583: T = c2527 + c2582;
-            let c2584: T = c2501 * c2579;
-            let c2585: T = c2529 + c2584;
-            let c2586: T = c188 * c2575;
-            let c2587: T = c2531 + c2586;
-            let c2588: T = c191 + c2532;
-            let c2589: T = c188 * c2501;
-            let c2590: T = c2534 + c2589;
-            let c2591: T = c195 + c2535;
-            let c2592: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2502;
-            let c2593: T = c2575 * c2592;
-            let c2594: T = c2538 + c2593;
-            let c2595: T = c52 * c2592;
-            let c2596: T = c2540 + c2595;
-            let c2597: T = c2501 * c2592;
-            let c2598: T = c2542 + c2597;
-            let c2599: T = c112 * c2592;
-            let c2600: T = c2544 + c2599;
-            let c2601: T = c2502 * c2592;
-            let c2602: T = c2546 + c2601;
-            let c2603: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2480;
-            let c2604: T = c2575 * c2603;
-            let c2605: T = c2549 + c2604;
-            let c2606: T = c52 * c2603;
-            let c2607: T = c2551 + c2606;
-            let c2608: T = c2501 * c2603;
-            let c2609: T = c2553 + c2608;
-            let c2610: T = c112 * c2603;
-            let c2611: T = c2555 + c2610;
-            let c2612: T = c2502 * c2603;
-            let c2613: T = c2557 + c2612;
-            let c2614: T = c2480 * c2603;
-            let c2615: T = c2559 + c2614;
-            let c2616: T = <T as ::mpc_runtime::Scalar>::constant(20.0) * c2504;
-            let c2617: T = c2575 * c2616;
-            let c2618: T = c2562 + c2617;
-            let c2619: T = c52 * c2616;
-            let c2620: T = c2564 + c2619;
-            let c2621: T = c2501 * c2616;
-            let c2622: T = c2566 + c2621;
-            let c2623: T = c112 * c2616;
-            let c2624: T = c2568 + c2623;
-            let c2625: T = c2502 * c2616;
-            let c2626: T = c2570 + c2625;
-            let c2627: T = c2480 * c2616;
-            let c2628: T = c2572 + c2627;
-            let c2629: T = c2504 * c2616;
-            let c2630: T = c2574 + c2629;
-            let c2631: T = c2464 - c2469;
-            let c2632: T = <T as ::mpc_runtime::Scalar>::constant(0.1) * c2631;
-            let c2633: T = c2581 + c2632;
-            let c2634: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c2585;
-            let c2635: T = c2594 + c2632;
-            let c2636: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c2598;
-            let c2637: T = <T as ::mpc_runtime::Scalar>::constant(0.010000000000000002)
-                + c2602;
-            let c2638: T = <T as ::mpc_runtime::Scalar>::constant(1.3) * c2631;
-            let c2639: T = c2618 + c2638;
-            let c2641: T = c2622 + <T as ::mpc_runtime::Scalar>::constant(0.13);
-            let c2642: T = c2626 + <T as ::mpc_runtime::Scalar>::constant(0.13);
-            let c2644: T = c2630
-                + <T as ::mpc_runtime::Scalar>::constant(1.6900000000000002);
-            qp.h[0usize][0usize] = c2578;
-            qp.h[1usize][0usize] = c2583;
-            qp.h[0usize][1usize] = c2583;
-            qp.h[1usize][1usize] = c2634;
-            qp.h[2usize][0usize] = c2588;
-            qp.h[0usize][2usize] = c2588;
-            qp.h[2usize][1usize] = c2590;
-            qp.h[1usize][2usize] = c2590;
-            qp.h[2usize][2usize] = c2591;
-            qp.h[3usize][0usize] = c2596;
-            qp.h[0usize][3usize] = c2596;
-            qp.h[3usize][1usize] = c2636;
-            qp.h[1usize][3usize] = c2636;
-            qp.h[3usize][2usize] = c2600;
-            qp.h[2usize][3usize] = c2600;
-            qp.h[3usize][3usize] = c2637;
-            qp.h[4usize][0usize] = c2607;
-            qp.h[0usize][4usize] = c2607;
-            qp.h[4usize][1usize] = c2609;
-            qp.h[1usize][4usize] = c2609;
-            qp.h[4usize][2usize] = c2611;
-            qp.h[2usize][4usize] = c2611;
-            qp.h[4usize][3usize] = c2613;
-            qp.h[3usize][4usize] = c2613;
-            qp.h[4usize][4usize] = c2615;
-            qp.h[5usize][0usize] = c2620;
-            qp.h[0usize][5usize] = c2620;
-            qp.h[5usize][1usize] = c2641;
-            qp.h[1usize][5usize] = c2641;
-            qp.h[5usize][2usize] = c2624;
-            qp.h[2usize][5usize] = c2624;
-            qp.h[5usize][3usize] = c2642;
-            qp.h[3usize][5usize] = c2642;
-            qp.h[5usize][4usize] = c2628;
-            qp.h[4usize][5usize] = c2628;
-            qp.h[5usize][5usize] = c2644;
-            qp.g[0usize] = c2577;
-            qp.g[1usize] = c2633;
-            qp.g[2usize] = c2587;
-            qp.g[3usize] = c2635;
-            qp.g[4usize] = c2605;
-            qp.g[5usize] = c2639;
+            let c2315: T = c2294 + c2277 * T::constant(1.2);
+            let c2330: T = self.obs[13][0] - reference.track[13][0];
+            let c2334: T = T::constant(20.0) * c2297;
+            let c2347: T = T::constant(20.0) * c2298;
+            let c2358: T = T::constant(20.0) * c2284;
+            let c2371: T = T::constant(20.0) * c2300;
+            let c2386: T = self.obs[13][1] - reference.track[13][1];
+            let c2390: T = T::constant(20.0) * c2312;
+            let c2403: T = T::constant(20.0) * c2313;
+            let c2414: T = T::constant(20.0) * c2291;
+            let c2427: T = T::constant(20.0) * c2315;
+            let c2442: T = self.obs[13][2] - reference.track[13][2];
+            let c2443: T = T::constant(0.1) * c2442;
+            let c2456: T = self.jac[14][0];
+            let c2457: T = self.jac[14][1];
+            let c2465: T = self.obs_jac[14][0];
+            let c2466: T = self.obs_jac[14][1];
+            let c2470: T = T::constant(0.1) * c2456;
+            let c2473: T = c2284 + self.jac[14][2];
+            let c2477: T = T::constant(0.1) * c2457;
+            let c2480: T = c2291 + self.jac[14][4];
+            let c2485: T = T::constant(0.1) * c2465;
+            let c2486: T = c2282 + c2470 + c2485;
+            let c2487: T = c2283 + c2470 + c2485;
+            let c2489: T = self.jac[14][3] + (c2287 + T::constant(1.2) * c2456)
+                + c2465 * T::constant(1.3);
+            let c2500: T = T::constant(0.1) * c2466;
+            let c2501: T = c2289 + c2477 + c2500;
+            let c2502: T = c2290 + c2477 + c2500;
+            let c2504: T = self.jac[14][5] + (c2294 + T::constant(1.2) * c2457)
+                + c2466 * T::constant(1.3);
+            let c2519: T = self.obs[14][0] - reference.track[14][0];
+            let c2523: T = T::constant(20.0) * c2486;
+            let c2536: T = T::constant(20.0) * c2487;
+            let c2547: T = T::constant(20.0) * c2473;
+            let c2560: T = T::constant(20.0) * c2489;
+            let c2575: T = self.obs[14][1] - reference.track[14][1];
+            let c2577: T = c13 + uprev[0] * T::constant(-0.1) + c0 * T::constant(0.4)
+                + c23 + c77 * c79 + c90 * c91 + c79 * c149 + c91 * c177 + c79 * c267
+                + c91 * c316 + c79 * c444 + c91 * c500 + c79 * c631 + c91 * c687
+                + c79 * c819 + c91 * c875 + c79 * c1007 + c91 * c1063 + c79 * c1196
+                + c91 * c1252 + c79 * c1385 + c91 * c1441 + c79 * c1574 + c91 * c1630
+                + c79 * c1763 + c91 * c1819 + c79 * c1952 + c91 * c2008 + c79 * c2141
+                + c91 * c2197 + c79 * c2330 + c91 * c2386 + c79 * c2519 + c91 * c2575;
+            let c2578: T = c94
+                + (c82
+                    + (c94
+                        + (c82
+                            + (c94
+                                + (c82
+                                    + (c94
+                                        + (c82
+                                            + (c94
+                                                + (c82
+                                                    + (c94
+                                                        + (c82
+                                                            + (c94
+                                                                + (c82
+                                                                    + (c94
+                                                                        + (c82
+                                                                            + (c94
+                                                                                + (c82
+                                                                                    + (c94
+                                                                                        + (c82
+                                                                                            + (c94
+                                                                                                + (c82
+                                                                                                    + (c94
+                                                                                                        + (c82
+                                                                                                            + (c94
+                                                                                                                + (c82
+                                                                                                                    + (c94
+                                                                                                                        + (c82
+                                                                                                                            + (T::constant(0.4) + c82 + c94))))))))))))))))))))))))))));
+            let c2579: T = T::constant(20.0) * c2501;
+            let c2583: T = c50 * c84 + c52 * c96 + c50 * c153 + c52 * c181 + c50 * c271
+                + c52 * c320 + c50 * c448 + c52 * c504 + c50 * c635 + c52 * c691
+                + c50 * c823 + c52 * c879 + c50 * c1011 + c52 * c1067 + c50 * c1200
+                + c52 * c1256 + c50 * c1389 + c52 * c1445 + c50 * c1578 + c52 * c1634
+                + c50 * c1767 + c52 * c1823 + c50 * c1956 + c52 * c2012 + c50 * c2145
+                + c52 * c2201 + c50 * c2334 + c52 * c2390 + c50 * c2523 + c52 * c2579;
+            let c2587: T = c13 + c0 * T::constant(-0.1) + c2 * T::constant(0.4)
+                + c4 * T::constant(-0.1) + c149 * c160 + c177 * c188 + c160 * c267
+                + c188 * c316 + c160 * c444 + c188 * c500 + c160 * c631 + c188 * c687
+                + c160 * c819 + c188 * c875 + c160 * c1007 + c188 * c1063 + c160 * c1196
+                + c188 * c1252 + c160 * c1385 + c188 * c1441 + c160 * c1574
+                + c188 * c1630 + c160 * c1763 + c188 * c1819 + c160 * c1952
+                + c188 * c2008 + c160 * c2141 + c188 * c2197 + c160 * c2330
+                + c188 * c2386 + c160 * c2519 + c188 * c2575;
+            let c2588: T = c191
+                + (c163
+                    + (c191
+                        + (c163
+                            + (c191
+                                + (c163
+                                    + (c191
+                                        + (c163
+                                            + (c191
+                                                + (c163
+                                                    + (c191
+                                                        + (c163
+                                                            + (c191
+                                                                + (c163
+                                                                    + (c191
+                                                                        + (c163
+                                                                            + (c191
+                                                                                + (c163
+                                                                                    + (c191
+                                                                                        + (c163
+                                                                                            + (c191
+                                                                                                + (c163
+                                                                                                    + (c191
+                                                                                                        + (c163
+                                                                                                            + (c191
+                                                                                                                + (c163
+                                                                                                                    + (T::constant(-0.1) + c163
+                                                                                                                        + c191))))))))))))))))))))))))));
+            let c2590: T = c127 * c160 + c137 * c188 + c160 * c236 + c188 * c250
+                + c160 * c411 + c188 * c426 + c160 * c599 + c188 * c614 + c160 * c786
+                + c188 * c801 + c160 * c974 + c188 * c989 + c160 * c1163 + c188 * c1178
+                + c160 * c1352 + c188 * c1367 + c160 * c1541 + c188 * c1556
+                + c160 * c1730 + c188 * c1745 + c160 * c1919 + c188 * c1934
+                + c160 * c2108 + c188 * c2123 + c160 * c2297 + c188 * c2312
+                + c160 * c2486 + c188 * c2501;
+            let c2591: T = c195
+                + (c166
+                    + (c195
+                        + (c166
+                            + (c195
+                                + (c166
+                                    + (c195
+                                        + (c166
+                                            + (c195
+                                                + (c166
+                                                    + (c195
+                                                        + (c166
+                                                            + (c195
+                                                                + (c166
+                                                                    + (c195
+                                                                        + (c166
+                                                                            + (c195
+                                                                                + (c166
+                                                                                    + (c195
+                                                                                        + (c166
+                                                                                            + (c195
+                                                                                                + (c166
+                                                                                                    + (c195
+                                                                                                        + (c166
+                                                                                                            + (c195
+                                                                                                                + (c166
+                                                                                                                    + (T::constant(0.4) + c166 + c195))))))))))))))))))))))))));
+            let c2592: T = T::constant(20.0) * c2502;
+            let c2596: T = c50 * c168 + c52 * c197 + c50 * c284 + c52 * c333 + c50 * c461
+                + c52 * c517 + c50 * c648 + c52 * c704 + c50 * c836 + c52 * c892
+                + c50 * c1024 + c52 * c1080 + c50 * c1213 + c52 * c1269 + c50 * c1402
+                + c52 * c1458 + c50 * c1591 + c52 * c1647 + c50 * c1780 + c52 * c1836
+                + c50 * c1969 + c52 * c2025 + c50 * c2158 + c52 * c2214 + c50 * c2347
+                + c52 * c2403 + c50 * c2536 + c52 * c2592;
+            let c2600: T = c110 * c168 + c112 * c197 + c110 * c284 + c112 * c333
+                + c110 * c461 + c112 * c517 + c110 * c648 + c112 * c704 + c110 * c836
+                + c112 * c892 + c110 * c1024 + c112 * c1080 + c110 * c1213 + c112 * c1269
+                + c110 * c1402 + c112 * c1458 + c110 * c1591 + c112 * c1647
+                + c110 * c1780 + c112 * c1836 + c110 * c1969 + c112 * c2025
+                + c110 * c2158 + c112 * c2214 + c110 * c2347 + c112 * c2403
+                + c110 * c2536 + c112 * c2592;
+            let c2603: T = T::constant(20.0) * c2480;
+            let c2605: T = c13 + c23 + c4 * T::constant(0.30000000000000004)
+                + c267 * c295 + c316 * c344 + c444 * c472 + c500 * c528 + c631 * c659
+                + c687 * c715 + c819 * c847 + c875 * c903 + c1007 * c1035 + c1063 * c1091
+                + c1196 * c1224 + c1252 * c1280 + c1385 * c1413 + c1441 * c1469
+                + c1574 * c1602 + c1630 * c1658 + c1763 * c1791 + c1819 * c1847
+                + c1952 * c1980 + c2008 * c2036 + c2141 * c2169 + c2197 * c2225
+                + c2330 * c2358 + c2386 * c2414 + c2519 * c2547 + c2575 * c2603;
+            let c2607: T = c50 * c295 + c52 * c344 + c50 * c472 + c52 * c528 + c50 * c659
+                + c52 * c715 + c50 * c847 + c52 * c903 + c50 * c1035 + c52 * c1091
+                + c50 * c1224 + c52 * c1280 + c50 * c1413 + c52 * c1469 + c50 * c1602
+                + c52 * c1658 + c50 * c1791 + c52 * c1847 + c50 * c1980 + c52 * c2036
+                + c50 * c2169 + c52 * c2225 + c50 * c2358 + c52 * c2414 + c50 * c2547
+                + c52 * c2603;
+            let c2609: T = c236 * c295 + c250 * c344 + c411 * c472 + c426 * c528
+                + c599 * c659 + c614 * c715 + c786 * c847 + c801 * c903 + c974 * c1035
+                + c989 * c1091 + c1163 * c1224 + c1178 * c1280 + c1352 * c1413
+                + c1367 * c1469 + c1541 * c1602 + c1556 * c1658 + c1730 * c1791
+                + c1745 * c1847 + c1919 * c1980 + c1934 * c2036 + c2108 * c2169
+                + c2123 * c2225 + c2297 * c2358 + c2312 * c2414 + c2486 * c2547
+                + c2501 * c2603;
+            let c2611: T = T::constant(-0.1) + c110 * c295 + c112 * c344 + c110 * c472
+                + c112 * c528 + c110 * c659 + c112 * c715 + c110 * c847 + c112 * c903
+                + c110 * c1035 + c112 * c1091 + c110 * c1224 + c112 * c1280
+                + c110 * c1413 + c112 * c1469 + c110 * c1602 + c112 * c1658
+                + c110 * c1791 + c112 * c1847 + c110 * c1980 + c112 * c2036
+                + c110 * c2169 + c112 * c2225 + c110 * c2358 + c112 * c2414
+                + c110 * c2547 + c112 * c2603;
+            let c2613: T = c237 * c295 + c251 * c344 + c412 * c472 + c427 * c528
+                + c600 * c659 + c615 * c715 + c787 * c847 + c802 * c903 + c975 * c1035
+                + c990 * c1091 + c1164 * c1224 + c1179 * c1280 + c1353 * c1413
+                + c1368 * c1469 + c1542 * c1602 + c1557 * c1658 + c1731 * c1791
+                + c1746 * c1847 + c1920 * c1980 + c1935 * c2036 + c2109 * c2169
+                + c2124 * c2225 + c2298 * c2358 + c2313 * c2414 + c2487 * c2547
+                + c2502 * c2603;
+            let c2615: T = T::constant(0.30000000000000004) + c217 * c295 + c219 * c344
+                + c400 * c472 + c406 * c528 + c587 * c659 + c594 * c715 + c774 * c847
+                + c781 * c903 + c961 * c1035 + c968 * c1091 + c1150 * c1224
+                + c1157 * c1280 + c1339 * c1413 + c1346 * c1469 + c1528 * c1602
+                + c1535 * c1658 + c1717 * c1791 + c1724 * c1847 + c1906 * c1980
+                + c1913 * c2036 + c2095 * c2169 + c2102 * c2225 + c2284 * c2358
+                + c2291 * c2414 + c2473 * c2547 + c2480 * c2603;
+            let c2616: T = T::constant(20.0) * c2504;
+            let c2620: T = c50 * c305 + c52 * c357 + c50 * c485 + c52 * c541 + c50 * c672
+                + c52 * c728 + c50 * c860 + c52 * c916 + c50 * c1048 + c52 * c1104
+                + c50 * c1237 + c52 * c1293 + c50 * c1426 + c52 * c1482 + c50 * c1615
+                + c52 * c1671 + c50 * c1804 + c52 * c1860 + c50 * c1993 + c52 * c2049
+                + c50 * c2182 + c52 * c2238 + c50 * c2371 + c52 * c2427 + c50 * c2560
+                + c52 * c2616;
+            let c2624: T = c110 * c305 + c112 * c357 + c110 * c485 + c112 * c541
+                + c110 * c672 + c112 * c728 + c110 * c860 + c112 * c916 + c110 * c1048
+                + c112 * c1104 + c110 * c1237 + c112 * c1293 + c110 * c1426
+                + c112 * c1482 + c110 * c1615 + c112 * c1671 + c110 * c1804
+                + c112 * c1860 + c110 * c1993 + c112 * c2049 + c110 * c2182
+                + c112 * c2238 + c110 * c2371 + c112 * c2427 + c110 * c2560
+                + c112 * c2616;
+            let c2628: T = c217 * c305 + c219 * c357 + c400 * c485 + c406 * c541
+                + c587 * c672 + c594 * c728 + c774 * c860 + c781 * c916 + c961 * c1048
+                + c968 * c1104 + c1150 * c1237 + c1157 * c1293 + c1339 * c1426
+                + c1346 * c1482 + c1528 * c1615 + c1535 * c1671 + c1717 * c1804
+                + c1724 * c1860 + c1906 * c1993 + c1913 * c2049 + c2095 * c2182
+                + c2102 * c2238 + c2284 * c2371 + c2291 * c2427 + c2473 * c2560
+                + c2480 * c2616;
+            let c2631: T = self.obs[14][2] - reference.track[14][2];
+            let c2632: T = T::constant(0.1) * c2631;
+            let c2633: T = c17 + uprev[1] * T::constant(-0.1) + c1 * T::constant(0.4)
+                + c27 + c77 * c84 + c90 * c96
+                + T::constant(0.1) * (self.obs[0][2] - reference.track[0][2])
+                + c149 * c153 + c177 * c181 + c209 + c267 * c271 + c316 * c320 + c373
+                + c444 * c448 + c500 * c504 + c557 + c631 * c635 + c687 * c691 + c744
+                + c819 * c823 + c875 * c879 + c932 + c1007 * c1011 + c1063 * c1067
+                + c1120 + c1196 * c1200 + c1252 * c1256 + c1309 + c1385 * c1389
+                + c1441 * c1445 + c1498 + c1574 * c1578 + c1630 * c1634 + c1687
+                + c1763 * c1767 + c1819 * c1823 + c1876 + c1952 * c1956 + c2008 * c2012
+                + c2065 + c2141 * c2145 + c2197 * c2201 + c2254 + c2330 * c2334
+                + c2386 * c2390 + c2443 + c2519 * c2523 + c2575 * c2579 + c2632;
+            let c2634: T = T::constant(0.010000000000000002)
+                + (T::constant(0.010000000000000002)
+                    + (T::constant(0.010000000000000002)
+                        + (T::constant(0.010000000000000002)
+                            + (T::constant(0.010000000000000002)
+                                + (T::constant(0.010000000000000002)
+                                    + (T::constant(0.010000000000000002)
+                                        + (T::constant(0.010000000000000002)
+                                            + (T::constant(0.010000000000000002)
+                                                + (T::constant(0.010000000000000002)
+                                                    + (T::constant(0.010000000000000002)
+                                                        + (T::constant(0.010000000000000002)
+                                                            + (T::constant(0.010000000000000002)
+                                                                + (T::constant(0.010000000000000002)
+                                                                    + (T::constant(0.4) + c64 * c84 + c70 * c96
+                                                                        + T::constant(0.010000000000000002) + c127 * c153
+                                                                        + c137 * c181) + c236 * c271 + c250 * c320) + c411 * c448
+                                                                + c426 * c504) + c599 * c635 + c614 * c691) + c786 * c823
+                                                        + c801 * c879) + c974 * c1011 + c989 * c1067)
+                                                + c1163 * c1200 + c1178 * c1256) + c1352 * c1389
+                                            + c1367 * c1445) + c1541 * c1578 + c1556 * c1634)
+                                    + c1730 * c1767 + c1745 * c1823) + c1919 * c1956
+                                + c1934 * c2012) + c2108 * c2145 + c2123 * c2201)
+                        + c2297 * c2334 + c2312 * c2390) + c2486 * c2523
+                    + c2501 * c2579);
+            let c2635: T = c17 + c1 * T::constant(-0.1) + c3 * T::constant(0.4)
+                + c5 * T::constant(-0.1) + c149 * c168 + c177 * c197 + c209 + c267 * c284
+                + c316 * c333 + c373 + c444 * c461 + c500 * c517 + c557 + c631 * c648
+                + c687 * c704 + c744 + c819 * c836 + c875 * c892 + c932 + c1007 * c1024
+                + c1063 * c1080 + c1120 + c1196 * c1213 + c1252 * c1269 + c1309
+                + c1385 * c1402 + c1441 * c1458 + c1498 + c1574 * c1591 + c1630 * c1647
+                + c1687 + c1763 * c1780 + c1819 * c1836 + c1876 + c1952 * c1969
+                + c2008 * c2025 + c2065 + c2141 * c2158 + c2197 * c2214 + c2254
+                + c2330 * c2347 + c2386 * c2403 + c2443 + c2519 * c2536 + c2575 * c2592
+                + c2632;
+            let c2636: T = T::constant(0.010000000000000002)
+                + (T::constant(0.010000000000000002)
+                    + (T::constant(0.010000000000000002)
+                        + (T::constant(0.010000000000000002)
+                            + (T::constant(0.010000000000000002)
+                                + (T::constant(0.010000000000000002)
+                                    + (T::constant(0.010000000000000002)
+                                        + (T::constant(0.010000000000000002)
+                                            + (T::constant(0.010000000000000002)
+                                                + (T::constant(0.010000000000000002)
+                                                    + (T::constant(0.010000000000000002)
+                                                        + (T::constant(0.010000000000000002)
+                                                            + (T::constant(0.010000000000000002)
+                                                                + (T::constant(0.010000000000000002)
+                                                                    + (T::constant(-0.1) + c127 * c168 + c137 * c197)
+                                                                    + c236 * c284 + c250 * c333) + c411 * c461 + c426 * c517)
+                                                            + c599 * c648 + c614 * c704) + c786 * c836 + c801 * c892)
+                                                    + c974 * c1024 + c989 * c1080) + c1163 * c1213
+                                                + c1178 * c1269) + c1352 * c1402 + c1367 * c1458)
+                                        + c1541 * c1591 + c1556 * c1647) + c1730 * c1780
+                                    + c1745 * c1836) + c1919 * c1969 + c1934 * c2025)
+                            + c2108 * c2158 + c2123 * c2214) + c2297 * c2347
+                        + c2312 * c2403) + c2486 * c2536 + c2501 * c2592);
+            let c2637: T = T::constant(0.010000000000000002)
+                + (T::constant(0.010000000000000002)
+                    + (T::constant(0.010000000000000002)
+                        + (T::constant(0.010000000000000002)
+                            + (T::constant(0.010000000000000002)
+                                + (T::constant(0.010000000000000002)
+                                    + (T::constant(0.010000000000000002)
+                                        + (T::constant(0.010000000000000002)
+                                            + (T::constant(0.010000000000000002)
+                                                + (T::constant(0.010000000000000002)
+                                                    + (T::constant(0.010000000000000002)
+                                                        + (T::constant(0.010000000000000002)
+                                                            + (T::constant(0.010000000000000002)
+                                                                + (T::constant(0.010000000000000002)
+                                                                    + (T::constant(0.4) + c128 * c168 + c138 * c197)
+                                                                    + c237 * c284 + c251 * c333) + c412 * c461 + c427 * c517)
+                                                            + c600 * c648 + c615 * c704) + c787 * c836 + c802 * c892)
+                                                    + c975 * c1024 + c990 * c1080) + c1164 * c1213
+                                                + c1179 * c1269) + c1353 * c1402 + c1368 * c1458)
+                                        + c1542 * c1591 + c1557 * c1647) + c1731 * c1780
+                                    + c1746 * c1836) + c1920 * c1969 + c1935 * c2025)
+                            + c2109 * c2158 + c2124 * c2214) + c2298 * c2347
+                        + c2313 * c2403) + c2487 * c2536 + c2502 * c2592);
+            let c2639: T = c17 + c27 + c5 * T::constant(0.30000000000000004)
+                + c267 * c305 + c316 * c357 + c373 + c444 * c485 + c500 * c541
+                + T::constant(0.2) * c556 + c631 * c672 + c687 * c728
+                + T::constant(0.30000000000000004) * c743 + c819 * c860 + c875 * c916
+                + T::constant(0.4) * c931 + c1007 * c1048 + c1063 * c1104
+                + T::constant(0.5) * c1119 + c1196 * c1237 + c1252 * c1293
+                + T::constant(0.6) * c1308 + c1385 * c1426 + c1441 * c1482
+                + T::constant(0.7) * c1497 + c1574 * c1615 + c1630 * c1671
+                + T::constant(0.7999999999999999) * c1686 + c1763 * c1804 + c1819 * c1860
+                + T::constant(0.8999999999999999) * c1875 + c1952 * c1993 + c2008 * c2049
+                + T::constant(0.9999999999999999) * c2064 + c2141 * c2182 + c2197 * c2238
+                + T::constant(1.0999999999999999) * c2253 + c2330 * c2371 + c2386 * c2427
+                + T::constant(1.2) * c2442 + c2519 * c2560 + c2575 * c2616
+                + T::constant(1.3) * c2631;
+            let c2641: T = T::constant(0.04000000000000001)
+                + (T::constant(0.010000000000000002) + (c236 * c305 + c250 * c357)
+                    + c411 * c485 + c426 * c541 + T::constant(0.020000000000000004)
+                    + c599 * c672 + c614 * c728 + T::constant(0.030000000000000006)
+                    + c786 * c860 + c801 * c916) + c974 * c1048 + c989 * c1104
+                + T::constant(0.05) + c1163 * c1237 + c1178 * c1293 + T::constant(0.06)
+                + c1352 * c1426 + c1367 * c1482 + T::constant(0.06999999999999999)
+                + c1541 * c1615 + c1556 * c1671 + T::constant(0.08) + c1730 * c1804
+                + c1745 * c1860 + T::constant(0.09) + c1919 * c1993 + c1934 * c2049
+                + T::constant(0.09999999999999999) + c2108 * c2182 + c2123 * c2238
+                + T::constant(0.10999999999999999) + c2297 * c2371 + c2312 * c2427
+                + T::constant(0.12) + c2486 * c2560 + c2501 * c2616 + T::constant(0.13);
+            let c2642: T = T::constant(0.04000000000000001)
+                + (T::constant(0.010000000000000002)
+                    + (T::constant(-0.1) + c237 * c305 + c251 * c357) + c412 * c485
+                    + c427 * c541 + T::constant(0.020000000000000004) + c600 * c672
+                    + c615 * c728 + T::constant(0.030000000000000006) + c787 * c860
+                    + c802 * c916) + c975 * c1048 + c990 * c1104 + T::constant(0.05)
+                + c1164 * c1237 + c1179 * c1293 + T::constant(0.06) + c1353 * c1426
+                + c1368 * c1482 + T::constant(0.06999999999999999) + c1542 * c1615
+                + c1557 * c1671 + T::constant(0.08) + c1731 * c1804 + c1746 * c1860
+                + T::constant(0.09) + c1920 * c1993 + c1935 * c2049
+                + T::constant(0.09999999999999999) + c2109 * c2182 + c2124 * c2238
+                + T::constant(0.10999999999999999) + c2298 * c2371 + c2313 * c2427
+                + T::constant(0.12) + c2487 * c2560 + c2502 * c2616 + T::constant(0.13);
+            let c2644: T = T::constant(0.010000000000000002)
+                + (T::constant(0.30000000000000004) + c238 * c305 + c252 * c357)
+                + c414 * c485 + c429 * c541 + T::constant(0.04000000000000001)
+                + c602 * c672 + c617 * c728 + T::constant(0.09000000000000002)
+                + c789 * c860 + c804 * c916 + T::constant(0.16000000000000003)
+                + c977 * c1048 + c992 * c1104 + T::constant(0.25) + c1166 * c1237
+                + c1181 * c1293 + T::constant(0.36) + c1355 * c1426 + c1370 * c1482
+                + T::constant(0.48999999999999994) + c1544 * c1615 + c1559 * c1671
+                + T::constant(0.6399999999999999) + c1733 * c1804 + c1748 * c1860
+                + T::constant(0.8099999999999998) + c1922 * c1993 + c1937 * c2049
+                + T::constant(0.9999999999999998) + c2111 * c2182 + c2126 * c2238
+                + T::constant(1.2099999999999997) + c2300 * c2371 + c2315 * c2427
+                + T::constant(1.44) + c2489 * c2560 + c2504 * c2616
+                + T::constant(1.6900000000000002);
+            qp.h[0][0] = c2578;
+            qp.h[1][0] = c2583;
+            qp.h[0][1] = c2583;
+            qp.h[1][1] = c2634;
+            qp.h[2][0] = c2588;
+            qp.h[0][2] = c2588;
+            qp.h[2][1] = c2590;
+            qp.h[1][2] = c2590;
+            qp.h[2][2] = c2591;
+            qp.h[3][0] = c2596;
+            qp.h[0][3] = c2596;
+            qp.h[3][1] = c2636;
+            qp.h[1][3] = c2636;
+            qp.h[3][2] = c2600;
+            qp.h[2][3] = c2600;
+            qp.h[3][3] = c2637;
+            qp.h[4][0] = c2607;
+            qp.h[0][4] = c2607;
+            qp.h[4][1] = c2609;
+            qp.h[1][4] = c2609;
+            qp.h[4][2] = c2611;
+            qp.h[2][4] = c2611;
+            qp.h[4][3] = c2613;
+            qp.h[3][4] = c2613;
+            qp.h[4][4] = c2615;
+            qp.h[5][0] = c2620;
+            qp.h[0][5] = c2620;
+            qp.h[5][1] = c2641;
+            qp.h[1][5] = c2641;
+            qp.h[5][2] = c2624;
+            qp.h[2][5] = c2624;
+            qp.h[5][3] = c2642;
+            qp.h[3][5] = c2642;
+            qp.h[5][4] = c2628;
+            qp.h[4][5] = c2628;
+            qp.h[5][5] = c2644;
+            qp.g[0] = c2577;
+            qp.g[1] = c2633;
+            qp.g[2] = c2587;
+            qp.g[3] = c2635;
+            qp.g[4] = c2605;
+            qp.g[5] = c2639;
         }
     }
     #[inline(always)]
@@ -3083,14 +1403,8 @@ for UnicycleKernels<T> {
     ) {
         let p = params.scalars();
         let uprev = reference.previous_input.to_array();
-        let lo: [T; 2usize] = [
-            <T as ::mpc_runtime::Scalar>::constant(0.0),
-            <T as ::mpc_runtime::Scalar>::constant(-1.5),
-        ];
-        let hi: [T; 2usize] = [
-            <T as ::mpc_runtime::Scalar>::constant(1.0),
-            <T as ::mpc_runtime::Scalar>::constant(1.5),
-        ];
+        let lo: [T; 2usize] = [T::constant(0.0), T::constant(-1.5)];
+        let hi: [T; 2usize] = [T::constant(1.0), T::constant(1.5)];
         for j in 0..3usize {
             for i in 0..2usize {
                 qp.lb[j * 2usize + i] = lo[i];
@@ -3134,11 +1448,11 @@ for UnicycleKernels<T> {
             self.jac[k] = jac;
             let (obs, obs_jac) = Unicycle::observe(&next, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let e = obs[2usize] - reference.track[k][2usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(0.5) * e * e;
+            cost += T::constant(0.5) * e * e;
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
             self.obs[k] = obs;
@@ -3153,31 +1467,13 @@ for UnicycleKernels<T> {
         for k in (0..15usize).rev() {
             let obs = &self.obs[k];
             let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
-            dy[0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(20.0)
-                    * (obs[0usize] - reference.track[k][0usize]);
-            dy[1usize]
-                += <T as ::mpc_runtime::Scalar>::constant(20.0)
-                    * (obs[1usize] - reference.track[k][1usize]);
-            dy[2usize]
-                += <T as ::mpc_runtime::Scalar>::constant(1.0)
-                    * (obs[2usize] - reference.track[k][2usize]);
+            dy[0usize] += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
+            dy[1usize] += T::constant(20.0) * (obs[1usize] - reference.track[k][1usize]);
+            dy[2usize] += T::constant(1.0) * (obs[2usize] - reference.track[k][2usize]);
             let c: [[T; 3usize]; 3usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    self.obs_jac[k][0usize],
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    self.obs_jac[k][1usize],
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                ],
+                [T::constant(1.0), T::constant(0.0), self.obs_jac[k][0usize]],
+                [T::constant(0.0), T::constant(1.0), self.obs_jac[k][1usize]],
+                [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
             ];
             for o in 0..3usize {
                 for i in 0..3usize {
@@ -3187,10 +1483,7 @@ for UnicycleKernels<T> {
             let b: [[T; 2usize]; 3usize] = [
                 [self.jac[k][2usize], self.jac[k][3usize]],
                 [self.jac[k][4usize], self.jac[k][5usize]],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.1),
-                ],
+                [T::constant(0.0), T::constant(0.1)],
             ];
             let m = k.min(2usize);
             for i in 0..2usize {
@@ -3199,21 +1492,9 @@ for UnicycleKernels<T> {
                 }
             }
             let a: [[T; 3usize]; 3usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    self.jac[k][0usize],
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    self.jac[k][1usize],
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                ],
+                [T::constant(1.0), T::constant(0.0), self.jac[k][0usize]],
+                [T::constant(0.0), T::constant(1.0), self.jac[k][1usize]],
+                [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
             ];
             lambda = ::core::array::from_fn(|i| {
                 let mut s = <T as ::mpc_runtime::Real>::ZERO;
@@ -3226,44 +1507,34 @@ for UnicycleKernels<T> {
         for j in 0..3usize {
             let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
             grad[j * 2usize + 0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.2)
-                    * (moves[j][0usize] - uref[0usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1)
-                        * (moves[j][0usize] - previous);
+                += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                    + T::constant(0.1) * (moves[j][0usize] - previous);
             if j > 0 {
                 grad[(j - 1) * 2usize + 0usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.1)
-                        * (moves[j][0usize] - previous);
+                    -= T::constant(0.1) * (moves[j][0usize] - previous);
             }
         }
         for j in 0..3usize {
             let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
             grad[j * 2usize + 1usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.2)
-                    * (moves[j][1usize] - uref[1usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1)
-                        * (moves[j][1usize] - previous);
+                += T::constant(0.2) * (moves[j][1usize] - uref[1usize])
+                    + T::constant(0.1) * (moves[j][1usize] - previous);
             if j > 0 {
                 grad[(j - 1) * 2usize + 1usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.1)
-                        * (moves[j][1usize] - previous);
+                    -= T::constant(0.1) * (moves[j][1usize] - previous);
             }
         }
         for j in 0..3usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
         }
         for j in 0..3usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
         }
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -3291,27 +1562,23 @@ for UnicycleKernels<T> {
             states[k] = x;
             let obs = Unicycle::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let e = obs[2usize] - reference.track[k][2usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(0.5) * e * e;
+            cost += T::constant(0.5) * e * e;
         }
         for j in 0..3usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
         }
         for j in 0..3usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
         }
         (cost, states)
     }
@@ -3704,13 +1971,11 @@ impl UnicycleLooped {
         u: &[S; 2usize],
         p: &[S; 0usize],
     ) -> [S; 3usize] {
-        let t2: S = x[2usize];
-        let t3: S = u[0usize];
-        let t4: S = u[1usize];
-        let t5: S = ::mpc_runtime::Scalar::cos(t2);
-        let t6: S = t3 * t5;
-        let t7: S = ::mpc_runtime::Scalar::sin(t2);
-        let t8: S = t3 * t7;
+        let t2: S = x[2];
+        let t3: S = u[0];
+        let t4: S = u[1];
+        let t6: S = t3 * ::mpc_runtime::Scalar::cos(t2);
+        let t8: S = t3 * ::mpc_runtime::Scalar::sin(t2);
         [t6, t8, t4]
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
@@ -3721,71 +1986,39 @@ impl UnicycleLooped {
         u: &[S; 2usize],
         p: &[S; 0usize],
     ) -> [S; 3usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t3: S = u[0usize];
-        let t4: S = u[1usize];
-        let t5: S = ::mpc_runtime::Scalar::cos(t2);
-        let t6: S = t3 * t5;
-        let t7: S = ::mpc_runtime::Scalar::sin(t2);
-        let t8: S = t3 * t7;
-        let t14: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.025);
+        let t2: S = x[2];
+        let t3: S = u[0];
+        let t4: S = u[1];
+        let t14: S = t4 * S::constant(0.025);
         let t15: S = t2 + t14;
-        let t16: S = ::mpc_runtime::Scalar::cos(t15);
-        let t17: S = t3 * t16;
-        let t18: S = ::mpc_runtime::Scalar::sin(t15);
-        let t19: S = t3 * t18;
-        let t29: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.05);
+        let t17: S = t3 * ::mpc_runtime::Scalar::cos(t15);
+        let t19: S = t3 * ::mpc_runtime::Scalar::sin(t15);
+        let t29: S = t4 * S::constant(0.05);
         let t30: S = t2 + t29;
-        let t31: S = ::mpc_runtime::Scalar::cos(t30);
-        let t32: S = t3 * t31;
-        let t33: S = ::mpc_runtime::Scalar::sin(t30);
-        let t34: S = t3 * t33;
-        let t35: S = t17 + t17;
-        let t37: S = t35 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t38: S = t6 + t37;
-        let t39: S = t32 + t38;
-        let t41: S = t39 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333);
-        let t42: S = t0 + t41;
-        let t43: S = t19 + t19;
-        let t44: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t43;
-        let t45: S = t8 + t44;
-        let t46: S = t34 + t45;
-        let t47: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t46;
-        let t48: S = t1 + t47;
-        let t49: S = t4 + t4;
-        let t50: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t49;
-        let t51: S = t4 + t50;
-        let t52: S = t4 + t51;
-        let t53: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t52;
+        let t53: S = S::constant(0.008333333333333333)
+            * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
         let t54: S = t2 + t53;
-        let t55: S = ::mpc_runtime::Scalar::cos(t54);
-        let t56: S = t3 * t55;
-        let t57: S = ::mpc_runtime::Scalar::sin(t54);
-        let t58: S = t3 * t57;
         let t63: S = t14 + t54;
-        let t64: S = ::mpc_runtime::Scalar::cos(t63);
-        let t65: S = t3 * t64;
-        let t66: S = ::mpc_runtime::Scalar::sin(t63);
-        let t67: S = t3 * t66;
+        let t65: S = t3 * ::mpc_runtime::Scalar::cos(t63);
+        let t67: S = t3 * ::mpc_runtime::Scalar::sin(t63);
         let t76: S = t29 + t54;
-        let t77: S = ::mpc_runtime::Scalar::cos(t76);
-        let t78: S = t3 * t77;
-        let t79: S = ::mpc_runtime::Scalar::sin(t76);
-        let t80: S = t3 * t79;
-        let t81: S = t65 + t65;
-        let t82: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t81;
-        let t83: S = t56 + t82;
-        let t84: S = t78 + t83;
-        let t85: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t84;
-        let t86: S = t42 + t85;
-        let t87: S = t67 + t67;
-        let t88: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t87;
-        let t89: S = t58 + t88;
-        let t90: S = t80 + t89;
-        let t91: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t90;
-        let t92: S = t48 + t91;
+        let t86: S = x[0]
+            + (t3 * ::mpc_runtime::Scalar::cos(t30)
+                + (t3 * ::mpc_runtime::Scalar::cos(t2) + (t17 + t17) * S::constant(2.0)))
+                * S::constant(0.008333333333333333)
+            + S::constant(0.008333333333333333)
+                * (t3 * ::mpc_runtime::Scalar::cos(t76)
+                    + (t3 * ::mpc_runtime::Scalar::cos(t54)
+                        + S::constant(2.0) * (t65 + t65)));
+        let t92: S = x[1]
+            + S::constant(0.008333333333333333)
+                * (t3 * ::mpc_runtime::Scalar::sin(t30)
+                    + (t3 * ::mpc_runtime::Scalar::sin(t2)
+                        + S::constant(2.0) * (t19 + t19)))
+            + S::constant(0.008333333333333333)
+                * (t3 * ::mpc_runtime::Scalar::sin(t76)
+                    + (t3 * ::mpc_runtime::Scalar::sin(t54)
+                        + S::constant(2.0) * (t67 + t67)));
         let t93: S = t53 + t54;
         [t86, t92, t93]
     }
@@ -3796,15 +2029,9 @@ impl UnicycleLooped {
         x: &[S; 3usize],
         p: &[S; 0usize],
     ) -> [S; 2usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t5: S = ::mpc_runtime::Scalar::cos(t2);
-        let t7: S = ::mpc_runtime::Scalar::sin(t2);
-        let t95: S = t5 * <S as ::mpc_runtime::Scalar>::constant(0.2);
-        let t96: S = t0 + t95;
-        let t97: S = t7 * <S as ::mpc_runtime::Scalar>::constant(0.2);
-        let t98: S = t1 + t97;
+        let t2: S = x[2];
+        let t96: S = x[0] + ::mpc_runtime::Scalar::cos(t2) * S::constant(0.2);
+        let t98: S = x[1] + ::mpc_runtime::Scalar::sin(t2) * S::constant(0.2);
         [t96, t98]
     }
     ///The step and its Jacobian's 6 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
@@ -3815,49 +2042,28 @@ impl UnicycleLooped {
         u: &[S; 2usize],
         p: &[S; 0usize],
     ) -> ([S; 3usize], [S; 6usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t3: S = u[0usize];
-        let t4: S = u[1usize];
+        let t2: S = x[2];
+        let t3: S = u[0];
+        let t4: S = u[1];
         let t5: S = ::mpc_runtime::Scalar::cos(t2);
-        let t6: S = t3 * t5;
         let t7: S = ::mpc_runtime::Scalar::sin(t2);
-        let t8: S = t3 * t7;
-        let t14: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.025);
+        let t14: S = t4 * S::constant(0.025);
         let t15: S = t2 + t14;
         let t16: S = ::mpc_runtime::Scalar::cos(t15);
         let t17: S = t3 * t16;
         let t18: S = ::mpc_runtime::Scalar::sin(t15);
         let t19: S = t3 * t18;
-        let t29: S = t4 * <S as ::mpc_runtime::Scalar>::constant(0.05);
+        let t29: S = t4 * S::constant(0.05);
         let t30: S = t2 + t29;
         let t31: S = ::mpc_runtime::Scalar::cos(t30);
-        let t32: S = t3 * t31;
         let t33: S = ::mpc_runtime::Scalar::sin(t30);
-        let t34: S = t3 * t33;
-        let t35: S = t17 + t17;
-        let t37: S = t35 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t38: S = t6 + t37;
-        let t39: S = t32 + t38;
-        let t41: S = t39 * <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333);
-        let t42: S = t0 + t41;
-        let t43: S = t19 + t19;
-        let t44: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t43;
-        let t45: S = t8 + t44;
-        let t46: S = t34 + t45;
-        let t47: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t46;
-        let t48: S = t1 + t47;
-        let t49: S = t4 + t4;
-        let t50: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t49;
-        let t51: S = t4 + t50;
-        let t52: S = t4 + t51;
-        let t53: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t52;
+        let t41: S = (t3 * t31 + (t3 * t5 + (t17 + t17) * S::constant(2.0)))
+            * S::constant(0.008333333333333333);
+        let t53: S = S::constant(0.008333333333333333)
+            * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
         let t54: S = t2 + t53;
         let t55: S = ::mpc_runtime::Scalar::cos(t54);
-        let t56: S = t3 * t55;
         let t57: S = ::mpc_runtime::Scalar::sin(t54);
-        let t58: S = t3 * t57;
         let t63: S = t14 + t54;
         let t64: S = ::mpc_runtime::Scalar::cos(t63);
         let t65: S = t3 * t64;
@@ -3865,118 +2071,52 @@ impl UnicycleLooped {
         let t67: S = t3 * t66;
         let t76: S = t29 + t54;
         let t77: S = ::mpc_runtime::Scalar::cos(t76);
-        let t78: S = t3 * t77;
         let t79: S = ::mpc_runtime::Scalar::sin(t76);
-        let t80: S = t3 * t79;
-        let t81: S = t65 + t65;
-        let t82: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t81;
-        let t83: S = t56 + t82;
-        let t84: S = t78 + t83;
-        let t85: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t84;
-        let t86: S = t42 + t85;
-        let t87: S = t67 + t67;
-        let t88: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t87;
-        let t89: S = t58 + t88;
-        let t90: S = t80 + t89;
-        let t91: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333) * t90;
-        let t92: S = t48 + t91;
+        let t85: S = S::constant(0.008333333333333333)
+            * (t3 * t77 + (t3 * t55 + S::constant(2.0) * (t65 + t65)));
+        let t86: S = x[0] + t41 + t85;
+        let t92: S = x[1]
+            + S::constant(0.008333333333333333)
+                * (t3 * t33 + (t3 * t7 + S::constant(2.0) * (t19 + t19)))
+            + S::constant(0.008333333333333333)
+                * (t3 * t79 + (t3 * t57 + S::constant(2.0) * (t67 + t67)));
         let t93: S = t53 + t54;
-        let t101: S = -t7;
-        let t102: S = t3 * t101;
         let t104: S = -t18;
         let t105: S = t3 * t104;
         let t108: S = -t33;
-        let t109: S = t3 * t108;
-        let t110: S = t105 + t105;
-        let t111: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t110;
-        let t112: S = t102 + t111;
-        let t113: S = t109 + t112;
-        let t114: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t113;
         let t115: S = -t57;
-        let t116: S = t3 * t115;
         let t120: S = -t66;
         let t121: S = t3 * t120;
         let t128: S = -t79;
-        let t129: S = t3 * t128;
-        let t130: S = t121 + t121;
-        let t131: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t130;
-        let t132: S = t116 + t131;
-        let t133: S = t129 + t132;
-        let t134: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t133;
-        let t135: S = t114 + t134;
+        let t135: S = S::constant(0.008333333333333333)
+            * (t3 * t108 + (t3 * -t7 + S::constant(2.0) * (t105 + t105)))
+            + S::constant(0.008333333333333333)
+                * (t3 * t128 + (t3 * t115 + S::constant(2.0) * (t121 + t121)));
         let t136: S = t41 + t85;
-        let t139: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t16;
-        let t143: S = t16 + t16;
-        let t144: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t143;
-        let t145: S = t5 + t144;
-        let t146: S = t31 + t145;
-        let t147: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t146;
-        let t148: S = t18 + t18;
-        let t149: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t148;
-        let t150: S = t7 + t149;
-        let t151: S = t33 + t150;
-        let t152: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t151;
-        let t165: S = t64 + t64;
-        let t166: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t165;
-        let t167: S = t55 + t166;
-        let t168: S = t77 + t167;
-        let t169: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t168;
-        let t170: S = t147 + t169;
-        let t171: S = t66 + t66;
-        let t172: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t171;
-        let t173: S = t57 + t172;
-        let t174: S = t79 + t173;
-        let t175: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t174;
-        let t176: S = t152 + t175;
-        let t177: S = <S as ::mpc_runtime::Scalar>::constant(0.025) * t104;
-        let t178: S = t3 * t177;
-        let t179: S = t3 * t139;
-        let t184: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t108;
-        let t185: S = t3 * t184;
-        let t186: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t31;
-        let t187: S = t3 * t186;
-        let t188: S = t178 + t178;
-        let t189: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t188;
-        let t190: S = t185 + t189;
-        let t191: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t190;
-        let t192: S = t179 + t179;
-        let t193: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t192;
-        let t194: S = t187 + t193;
-        let t195: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t194;
-        let t199: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t115;
-        let t200: S = t3 * t199;
-        let t201: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t55;
-        let t202: S = t3 * t201;
-        let t208: S = t120 * <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001);
-        let t209: S = t3 * t208;
-        let t210: S = t64 * <S as ::mpc_runtime::Scalar>::constant(0.07500000000000001);
-        let t211: S = t3 * t210;
-        let t221: S = t128 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t222: S = t3 * t221;
-        let t223: S = t77 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t224: S = t3 * t223;
-        let t225: S = t209 + t209;
-        let t226: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t225;
-        let t227: S = t200 + t226;
-        let t228: S = t222 + t227;
-        let t229: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t228;
-        let t230: S = t191 + t229;
-        let t231: S = t211 + t211;
-        let t232: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t231;
-        let t233: S = t202 + t232;
-        let t234: S = t224 + t233;
-        let t235: S = <S as ::mpc_runtime::Scalar>::constant(0.008333333333333333)
-            * t234;
-        let t236: S = t195 + t235;
+        let t170: S = S::constant(0.008333333333333333)
+            * (t31 + (t5 + S::constant(2.0) * (t16 + t16)))
+            + S::constant(0.008333333333333333)
+                * (t77 + (t55 + S::constant(2.0) * (t64 + t64)));
+        let t176: S = S::constant(0.008333333333333333)
+            * (t33 + (t7 + S::constant(2.0) * (t18 + t18)))
+            + S::constant(0.008333333333333333)
+                * (t79 + (t57 + S::constant(2.0) * (t66 + t66)));
+        let t178: S = t3 * (S::constant(0.025) * t104);
+        let t179: S = t3 * (S::constant(0.025) * t16);
+        let t209: S = t3 * (t120 * S::constant(0.07500000000000001));
+        let t211: S = t3 * (t64 * S::constant(0.07500000000000001));
+        let t230: S = S::constant(0.008333333333333333)
+            * (t3 * (S::constant(0.05) * t108) + S::constant(2.0) * (t178 + t178))
+            + S::constant(0.008333333333333333)
+                * (t3 * (t128 * S::constant(0.1))
+                    + (t3 * (S::constant(0.05) * t115)
+                        + S::constant(2.0) * (t209 + t209)));
+        let t236: S = S::constant(0.008333333333333333)
+            * (t3 * (S::constant(0.05) * t31) + S::constant(2.0) * (t179 + t179))
+            + S::constant(0.008333333333333333)
+                * (t3 * (t77 * S::constant(0.1))
+                    + (t3 * (S::constant(0.05) * t55)
+                        + S::constant(2.0) * (t211 + t211)));
         ([t86, t92, t93], [t135, t136, t170, t230, t176, t236])
     }
     ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states.
@@ -3986,17 +2126,12 @@ impl UnicycleLooped {
         x: &[S; 3usize],
         p: &[S; 0usize],
     ) -> ([S; 3usize], [S; 2usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t5: S = ::mpc_runtime::Scalar::cos(t2);
+        let t2: S = x[2];
         let t7: S = ::mpc_runtime::Scalar::sin(t2);
-        let t95: S = t5 * <S as ::mpc_runtime::Scalar>::constant(0.2);
-        let t96: S = t0 + t95;
-        let t97: S = t7 * <S as ::mpc_runtime::Scalar>::constant(0.2);
-        let t98: S = t1 + t97;
-        let t101: S = -t7;
-        let t237: S = <S as ::mpc_runtime::Scalar>::constant(0.2) * t101;
+        let t95: S = ::mpc_runtime::Scalar::cos(t2) * S::constant(0.2);
+        let t96: S = x[0] + t95;
+        let t98: S = x[1] + t7 * S::constant(0.2);
+        let t237: S = S::constant(0.2) * -t7;
         ([t96, t98, t2], [t237, t95])
     }
     /// The observed quantities alone (what the objective needs).
@@ -4006,15 +2141,9 @@ impl UnicycleLooped {
         x: &[S; 3usize],
         p: &[S; 0usize],
     ) -> [S; 3usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t5: S = ::mpc_runtime::Scalar::cos(t2);
-        let t7: S = ::mpc_runtime::Scalar::sin(t2);
-        let t95: S = t5 * <S as ::mpc_runtime::Scalar>::constant(0.2);
-        let t96: S = t0 + t95;
-        let t97: S = t7 * <S as ::mpc_runtime::Scalar>::constant(0.2);
-        let t98: S = t1 + t97;
+        let t2: S = x[2];
+        let t96: S = x[0] + ::mpc_runtime::Scalar::cos(t2) * S::constant(0.2);
+        let t98: S = x[1] + ::mpc_runtime::Scalar::sin(t2) * S::constant(0.2);
         [t96, t98, t2]
     }
 }
@@ -4164,11 +2293,11 @@ for UnicycleLoopedKernels<T> {
             finite_model = finite_model & finite(&next) & finite(&obs)
                 & finite(&obs_jac);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let e = obs[2usize] - reference.track[k][2usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(0.5) * e * e;
+            cost += T::constant(0.5) * e * e;
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
             self.xbar[k + 1] = next;
@@ -4177,17 +2306,13 @@ for UnicycleLoopedKernels<T> {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
         }
         for j in 0..3usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
         }
         if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -4204,50 +2329,26 @@ for UnicycleLoopedKernels<T> {
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         {
-            let c0: T = moves[0usize][0usize];
-            let c1: T = moves[0usize][1usize];
-            let c2: T = moves[1usize][0usize];
-            let c3: T = moves[1usize][1usize];
-            let c4: T = moves[2usize][0usize];
-            let c5: T = moves[2usize][1usize];
-            let c6: T = uref[0usize];
-            let c7: T = uref[1usize];
-            let c8: T = uprev[0usize];
-            let c9: T = uprev[1usize];
-            let c13: T = c6 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c15: T = c8 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c16: T = c13 + c15;
-            let c17: T = c7 * <T as ::mpc_runtime::Scalar>::constant(-0.2);
-            let c18: T = c9 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c19: T = c17 + c18;
-            let c21: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.4);
-            let c22: T = c16 + c21;
-            let c23: T = c2 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c24: T = c22 + c23;
-            let c25: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.4);
-            let c26: T = c19 + c25;
-            let c27: T = c3 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c28: T = c26 + c27;
-            let c29: T = c0 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c30: T = c13 + c29;
-            let c31: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.4);
-            let c32: T = c30 + c31;
-            let c33: T = c4 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c34: T = c32 + c33;
-            let c35: T = c1 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c36: T = c17 + c35;
-            let c37: T = c3 * <T as ::mpc_runtime::Scalar>::constant(0.4);
-            let c38: T = c36 + c37;
-            let c39: T = c5 * <T as ::mpc_runtime::Scalar>::constant(-0.1);
-            let c40: T = c38 + c39;
-            let c41: T = c13 + c23;
-            let c42: T = c4
-                * <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004);
-            let c43: T = c41 + c42;
-            let c44: T = c17 + c27;
-            let c45: T = c5
-                * <T as ::mpc_runtime::Scalar>::constant(0.30000000000000004);
-            let c46: T = c44 + c45;
+            let c0: T = moves[0][0];
+            let c1: T = moves[0][1];
+            let c2: T = moves[1][0];
+            let c3: T = moves[1][1];
+            let c4: T = moves[2][0];
+            let c5: T = moves[2][1];
+            let c13: T = uref[0] * T::constant(-0.2);
+            let c17: T = uref[1] * T::constant(-0.2);
+            let c23: T = c2 * T::constant(-0.1);
+            let c24: T = c13 + uprev[0] * T::constant(-0.1) + c0 * T::constant(0.4)
+                + c23;
+            let c27: T = c3 * T::constant(-0.1);
+            let c28: T = c17 + uprev[1] * T::constant(-0.1) + c1 * T::constant(0.4)
+                + c27;
+            let c34: T = c13 + c0 * T::constant(-0.1) + c2 * T::constant(0.4)
+                + c4 * T::constant(-0.1);
+            let c40: T = c17 + c1 * T::constant(-0.1) + c3 * T::constant(0.4)
+                + c5 * T::constant(-0.1);
+            let c43: T = c13 + c23 + c4 * T::constant(0.30000000000000004);
+            let c46: T = c17 + c27 + c5 * T::constant(0.30000000000000004);
             self.gsum[0usize] = c24;
             self.gsum[1usize] = c28;
             self.gsum[2usize] = c34;
@@ -4255,363 +2356,128 @@ for UnicycleLoopedKernels<T> {
             self.gsum[4usize] = c43;
             self.gsum[5usize] = c46;
         }
-        self.hsum[0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.4);
-        self.hsum[1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.4);
-        self.hsum[2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(-0.1);
-        self.hsum[2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.4);
-        self.hsum[3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(-0.1);
-        self.hsum[3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[3usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.4);
-        self.hsum[4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(-0.1);
-        self.hsum[4usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[4usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.30000000000000004,
-        );
-        self.hsum[5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[5usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(-0.1);
-        self.hsum[5usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[5usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(
-            0.30000000000000004,
-        );
+        self.hsum[0usize][0usize] = T::constant(0.4);
+        self.hsum[1usize][0usize] = T::constant(0.0);
+        self.hsum[1usize][1usize] = T::constant(0.4);
+        self.hsum[2usize][0usize] = T::constant(-0.1);
+        self.hsum[2usize][1usize] = T::constant(0.0);
+        self.hsum[2usize][2usize] = T::constant(0.4);
+        self.hsum[3usize][0usize] = T::constant(0.0);
+        self.hsum[3usize][1usize] = T::constant(-0.1);
+        self.hsum[3usize][2usize] = T::constant(0.0);
+        self.hsum[3usize][3usize] = T::constant(0.4);
+        self.hsum[4usize][0usize] = T::constant(0.0);
+        self.hsum[4usize][1usize] = T::constant(0.0);
+        self.hsum[4usize][2usize] = T::constant(-0.1);
+        self.hsum[4usize][3usize] = T::constant(0.0);
+        self.hsum[4usize][4usize] = T::constant(0.30000000000000004);
+        self.hsum[5usize][0usize] = T::constant(0.0);
+        self.hsum[5usize][1usize] = T::constant(0.0);
+        self.hsum[5usize][2usize] = T::constant(0.0);
+        self.hsum[5usize][3usize] = T::constant(-0.1);
+        self.hsum[5usize][4usize] = T::constant(0.0);
+        self.hsum[5usize][5usize] = T::constant(0.30000000000000004);
         self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 3usize];
         for k in 0..14usize {
             {
-                let c7: T = self.sens[0usize][0usize];
-                let c8: T = self.sens[0usize][1usize];
-                let c9: T = self.sens[0usize][2usize];
-                let c10: T = self.sens[0usize][3usize];
-                let c11: T = self.sens[0usize][4usize];
-                let c12: T = self.sens[0usize][5usize];
-                let c13: T = self.sens[1usize][0usize];
-                let c14: T = self.sens[1usize][1usize];
-                let c15: T = self.sens[1usize][2usize];
-                let c16: T = self.sens[1usize][3usize];
-                let c17: T = self.sens[1usize][4usize];
-                let c18: T = self.sens[1usize][5usize];
-                let c19: T = self.sens[2usize][0usize];
-                let c20: T = self.sens[2usize][1usize];
-                let c21: T = self.sens[2usize][2usize];
-                let c22: T = self.sens[2usize][3usize];
-                let c23: T = self.sens[2usize][4usize];
-                let c24: T = self.sens[2usize][5usize];
-                let c25: T = self.hsum[0usize][0usize];
-                let c26: T = self.hsum[1usize][0usize];
-                let c27: T = self.hsum[1usize][1usize];
-                let c28: T = self.hsum[2usize][0usize];
-                let c29: T = self.hsum[2usize][1usize];
-                let c30: T = self.hsum[2usize][2usize];
-                let c31: T = self.hsum[3usize][0usize];
-                let c32: T = self.hsum[3usize][1usize];
-                let c33: T = self.hsum[3usize][2usize];
-                let c34: T = self.hsum[3usize][3usize];
-                let c35: T = self.hsum[4usize][0usize];
-                let c36: T = self.hsum[4usize][1usize];
-                let c37: T = self.hsum[4usize][2usize];
-                let c38: T = self.hsum[4usize][3usize];
-                let c39: T = self.hsum[4usize][4usize];
-                let c40: T = self.hsum[5usize][0usize];
-                let c41: T = self.hsum[5usize][1usize];
-                let c42: T = self.hsum[5usize][2usize];
-                let c43: T = self.hsum[5usize][3usize];
-                let c44: T = self.hsum[5usize][4usize];
-                let c45: T = self.hsum[5usize][5usize];
-                let c46: T = self.gsum[0usize];
-                let c47: T = self.gsum[1usize];
-                let c48: T = self.gsum[2usize];
-                let c49: T = self.gsum[3usize];
-                let c50: T = self.gsum[4usize];
-                let c51: T = self.gsum[5usize];
-                let c52: T = if k.min(2usize) == 0usize {
+                let c19: T = self.sens[2][0];
+                let c20: T = self.sens[2][1];
+                let c21: T = self.sens[2][2];
+                let c22: T = self.sens[2][3];
+                let c23: T = self.sens[2][4];
+                let c24: T = self.sens[2][5];
+                let c52: T = if k.min(2) == 0 {
                     <T as ::mpc_runtime::Real>::ONE
                 } else {
                     <T as ::mpc_runtime::Real>::ZERO
                 };
-                let c53: T = if k.min(2usize) == 1usize {
+                let c53: T = if k.min(2) == 1 {
                     <T as ::mpc_runtime::Real>::ONE
                 } else {
                     <T as ::mpc_runtime::Real>::ZERO
                 };
-                let c54: T = if k.min(2usize) == 2usize {
+                let c54: T = if k.min(2) == 2 {
                     <T as ::mpc_runtime::Real>::ONE
                 } else {
                     <T as ::mpc_runtime::Real>::ZERO
                 };
-                let c56: T = self.jac[k][0usize];
-                let c57: T = self.jac[k][1usize];
-                let c58: T = self.jac[k][2usize];
-                let c59: T = self.jac[k][3usize];
-                let c60: T = self.jac[k][4usize];
-                let c61: T = self.jac[k][5usize];
-                let c63: T = self.obs[k][0usize];
-                let c64: T = self.obs[k][1usize];
-                let c65: T = self.obs[k][2usize];
-                let c66: T = self.obs_jac[k][0usize];
-                let c67: T = self.obs_jac[k][1usize];
-                let c68: T = reference.track[k][0usize];
-                let c69: T = reference.track[k][1usize];
-                let c70: T = reference.track[k][2usize];
-                let c71: T = c19 * c56;
-                let c72: T = c7 + c71;
-                let c73: T = c52 * c58;
-                let c74: T = c72 + c73;
-                let c75: T = c20 * c56;
-                let c76: T = c8 + c75;
-                let c77: T = c52 * c59;
-                let c78: T = c76 + c77;
-                let c79: T = c21 * c56;
-                let c80: T = c9 + c79;
-                let c81: T = c53 * c58;
-                let c82: T = c80 + c81;
-                let c83: T = c22 * c56;
-                let c84: T = c10 + c83;
-                let c85: T = c53 * c59;
-                let c86: T = c84 + c85;
-                let c87: T = c23 * c56;
-                let c88: T = c11 + c87;
-                let c89: T = c54 * c58;
-                let c90: T = c88 + c89;
-                let c91: T = c24 * c56;
-                let c92: T = c12 + c91;
-                let c93: T = c54 * c59;
-                let c94: T = c92 + c93;
-                let c95: T = c19 * c57;
-                let c96: T = c13 + c95;
-                let c97: T = c52 * c60;
-                let c98: T = c96 + c97;
-                let c99: T = c20 * c57;
-                let c100: T = c14 + c99;
-                let c101: T = c52 * c61;
-                let c102: T = c100 + c101;
-                let c103: T = c21 * c57;
-                let c104: T = c15 + c103;
-                let c105: T = c53 * c60;
-                let c106: T = c104 + c105;
-                let c107: T = c22 * c57;
-                let c108: T = c16 + c107;
-                let c109: T = c53 * c61;
-                let c110: T = c108 + c109;
-                let c111: T = c23 * c57;
-                let c112: T = c17 + c111;
-                let c113: T = c54 * c60;
-                let c114: T = c112 + c113;
-                let c115: T = c24 * c57;
-                let c116: T = c18 + c115;
-                let c117: T = c54 * c61;
-                let c118: T = c116 + c117;
-                let c119: T = c52 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-                let c120: T = c20 + c119;
-                let c121: T = c53 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-                let c122: T = c22 + c121;
-                let c123: T = c54 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-                let c124: T = c24 + c123;
-                let c125: T = c19 * c66;
-                let c126: T = c74 + c125;
-                let c127: T = c66 * c120;
-                let c128: T = c78 + c127;
-                let c129: T = c21 * c66;
-                let c130: T = c82 + c129;
-                let c131: T = c66 * c122;
-                let c132: T = c86 + c131;
-                let c133: T = c23 * c66;
-                let c134: T = c90 + c133;
-                let c135: T = c66 * c124;
-                let c136: T = c94 + c135;
-                let c149: T = c19 * c67;
-                let c150: T = c98 + c149;
-                let c151: T = c67 * c120;
-                let c152: T = c102 + c151;
-                let c153: T = c21 * c67;
-                let c154: T = c106 + c153;
-                let c155: T = c67 * c122;
-                let c156: T = c110 + c155;
-                let c157: T = c23 * c67;
-                let c158: T = c114 + c157;
-                let c159: T = c67 * c124;
-                let c160: T = c118 + c159;
-                let c185: T = c63 - c68;
-                let c187: T = c126 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c188: T = c185 * c187;
-                let c189: T = c46 + c188;
-                let c190: T = c126 * c187;
-                let c191: T = c25 + c190;
-                let c192: T = c128 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c193: T = c185 * c192;
-                let c194: T = c47 + c193;
-                let c195: T = c126 * c192;
-                let c196: T = c26 + c195;
-                let c197: T = c128 * c192;
-                let c198: T = c27 + c197;
-                let c199: T = c130 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c200: T = c185 * c199;
-                let c201: T = c48 + c200;
-                let c202: T = c126 * c199;
-                let c203: T = c28 + c202;
-                let c204: T = c128 * c199;
-                let c205: T = c29 + c204;
-                let c206: T = c130 * c199;
-                let c207: T = c30 + c206;
-                let c208: T = c132 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c209: T = c185 * c208;
-                let c210: T = c49 + c209;
-                let c211: T = c126 * c208;
-                let c212: T = c31 + c211;
-                let c213: T = c128 * c208;
-                let c214: T = c32 + c213;
-                let c215: T = c130 * c208;
-                let c216: T = c33 + c215;
-                let c217: T = c132 * c208;
-                let c218: T = c34 + c217;
-                let c219: T = c134 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c220: T = c185 * c219;
-                let c221: T = c50 + c220;
-                let c222: T = c126 * c219;
-                let c223: T = c35 + c222;
-                let c224: T = c128 * c219;
-                let c225: T = c36 + c224;
-                let c226: T = c130 * c219;
-                let c227: T = c37 + c226;
-                let c228: T = c132 * c219;
-                let c229: T = c38 + c228;
-                let c230: T = c134 * c219;
-                let c231: T = c39 + c230;
-                let c232: T = c136 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c233: T = c185 * c232;
-                let c234: T = c51 + c233;
-                let c235: T = c126 * c232;
-                let c236: T = c40 + c235;
-                let c237: T = c128 * c232;
-                let c238: T = c41 + c237;
-                let c239: T = c130 * c232;
-                let c240: T = c42 + c239;
-                let c241: T = c132 * c232;
-                let c242: T = c43 + c241;
-                let c243: T = c134 * c232;
-                let c244: T = c44 + c243;
-                let c245: T = c136 * c232;
-                let c246: T = c45 + c245;
-                let c247: T = c64 - c69;
-                let c248: T = c150 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c249: T = c247 * c248;
-                let c250: T = c189 + c249;
-                let c251: T = c150 * c248;
-                let c252: T = c191 + c251;
-                let c253: T = c152 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c254: T = c247 * c253;
-                let c255: T = c194 + c254;
-                let c256: T = c150 * c253;
-                let c257: T = c196 + c256;
-                let c258: T = c152 * c253;
-                let c259: T = c198 + c258;
-                let c260: T = c154 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c261: T = c247 * c260;
-                let c262: T = c201 + c261;
-                let c263: T = c150 * c260;
-                let c264: T = c203 + c263;
-                let c265: T = c152 * c260;
-                let c266: T = c205 + c265;
-                let c267: T = c154 * c260;
-                let c268: T = c207 + c267;
-                let c269: T = c156 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c270: T = c247 * c269;
-                let c271: T = c210 + c270;
-                let c272: T = c150 * c269;
-                let c273: T = c212 + c272;
-                let c274: T = c152 * c269;
-                let c275: T = c214 + c274;
-                let c276: T = c154 * c269;
-                let c277: T = c216 + c276;
-                let c278: T = c156 * c269;
-                let c279: T = c218 + c278;
-                let c280: T = c158 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c281: T = c247 * c280;
-                let c282: T = c221 + c281;
-                let c283: T = c150 * c280;
-                let c284: T = c223 + c283;
-                let c285: T = c152 * c280;
-                let c286: T = c225 + c285;
-                let c287: T = c154 * c280;
-                let c288: T = c227 + c287;
-                let c289: T = c156 * c280;
-                let c290: T = c229 + c289;
-                let c291: T = c158 * c280;
-                let c292: T = c231 + c291;
-                let c293: T = c160 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c294: T = c247 * c293;
-                let c295: T = c234 + c294;
-                let c296: T = c150 * c293;
-                let c297: T = c236 + c296;
-                let c298: T = c152 * c293;
-                let c299: T = c238 + c298;
-                let c300: T = c154 * c293;
-                let c301: T = c240 + c300;
-                let c302: T = c156 * c293;
-                let c303: T = c242 + c302;
-                let c304: T = c158 * c293;
-                let c305: T = c244 + c304;
-                let c306: T = c160 * c293;
-                let c307: T = c246 + c306;
-                let c308: T = c65 - c70;
-                let c309: T = c19 * c308;
-                let c310: T = c250 + c309;
-                let c311: T = c19 * c19;
-                let c312: T = c252 + c311;
-                let c313: T = c120 * c308;
-                let c314: T = c255 + c313;
-                let c315: T = c19 * c120;
-                let c316: T = c257 + c315;
-                let c317: T = c120 * c120;
-                let c318: T = c259 + c317;
-                let c319: T = c21 * c308;
-                let c320: T = c262 + c319;
-                let c321: T = c19 * c21;
-                let c322: T = c264 + c321;
-                let c323: T = c21 * c120;
-                let c324: T = c266 + c323;
-                let c325: T = c21 * c21;
-                let c326: T = c268 + c325;
-                let c327: T = c122 * c308;
-                let c328: T = c271 + c327;
-                let c329: T = c19 * c122;
-                let c330: T = c273 + c329;
-                let c331: T = c120 * c122;
-                let c332: T = c275 + c331;
-                let c333: T = c21 * c122;
-                let c334: T = c277 + c333;
-                let c335: T = c122 * c122;
-                let c336: T = c279 + c335;
-                let c337: T = c23 * c308;
-                let c338: T = c282 + c337;
-                let c339: T = c19 * c23;
-                let c340: T = c284 + c339;
-                let c341: T = c23 * c120;
-                let c342: T = c286 + c341;
-                let c343: T = c21 * c23;
-                let c344: T = c288 + c343;
-                let c345: T = c23 * c122;
-                let c346: T = c290 + c345;
-                let c347: T = c23 * c23;
-                let c348: T = c292 + c347;
-                let c349: T = c124 * c308;
-                let c350: T = c295 + c349;
-                let c351: T = c19 * c124;
-                let c352: T = c297 + c351;
-                let c353: T = c120 * c124;
-                let c354: T = c299 + c353;
-                let c355: T = c21 * c124;
-                let c356: T = c301 + c355;
-                let c357: T = c122 * c124;
-                let c358: T = c303 + c357;
-                let c359: T = c23 * c124;
-                let c360: T = c305 + c359;
-                let c361: T = c124 * c124;
-                let c362: T = c307 + c361;
+                let c56: T = self.jac[k][0];
+                let c57: T = self.jac[k][1];
+                let c58: T = self.jac[k][2];
+                let c59: T = self.jac[k][3];
+                let c60: T = self.jac[k][4];
+                let c61: T = self.jac[k][5];
+                let c66: T = self.obs_jac[k][0];
+                let c67: T = self.obs_jac[k][1];
+                let c74: T = self.sens[0][0] + c19 * c56 + c52 * c58;
+                let c78: T = self.sens[0][1] + c20 * c56 + c52 * c59;
+                let c82: T = self.sens[0][2] + c21 * c56 + c53 * c58;
+                let c86: T = self.sens[0][3] + c22 * c56 + c53 * c59;
+                let c90: T = self.sens[0][4] + c23 * c56 + c54 * c58;
+                let c94: T = self.sens[0][5] + c24 * c56 + c54 * c59;
+                let c98: T = self.sens[1][0] + c19 * c57 + c52 * c60;
+                let c102: T = self.sens[1][1] + c20 * c57 + c52 * c61;
+                let c106: T = self.sens[1][2] + c21 * c57 + c53 * c60;
+                let c110: T = self.sens[1][3] + c22 * c57 + c53 * c61;
+                let c114: T = self.sens[1][4] + c23 * c57 + c54 * c60;
+                let c118: T = self.sens[1][5] + c24 * c57 + c54 * c61;
+                let c120: T = c20 + c52 * T::constant(0.1);
+                let c122: T = c22 + c53 * T::constant(0.1);
+                let c124: T = c24 + c54 * T::constant(0.1);
+                let c126: T = c74 + c19 * c66;
+                let c128: T = c78 + c66 * c120;
+                let c130: T = c82 + c21 * c66;
+                let c132: T = c86 + c66 * c122;
+                let c134: T = c90 + c23 * c66;
+                let c136: T = c94 + c66 * c124;
+                let c150: T = c98 + c19 * c67;
+                let c152: T = c102 + c67 * c120;
+                let c154: T = c106 + c21 * c67;
+                let c156: T = c110 + c67 * c122;
+                let c158: T = c114 + c23 * c67;
+                let c160: T = c118 + c67 * c124;
+                let c185: T = self.obs[k][0] - reference.track[k][0];
+                let c187: T = c126 * T::constant(20.0);
+                let c192: T = c128 * T::constant(20.0);
+                let c199: T = c130 * T::constant(20.0);
+                let c208: T = c132 * T::constant(20.0);
+                let c219: T = c134 * T::constant(20.0);
+                let c232: T = c136 * T::constant(20.0);
+                let c247: T = self.obs[k][1] - reference.track[k][1];
+                let c248: T = c150 * T::constant(20.0);
+                let c253: T = c152 * T::constant(20.0);
+                let c260: T = c154 * T::constant(20.0);
+                let c269: T = c156 * T::constant(20.0);
+                let c280: T = c158 * T::constant(20.0);
+                let c293: T = c160 * T::constant(20.0);
+                let c308: T = self.obs[k][2] - reference.track[k][2];
+                let c310: T = self.gsum[0] + c185 * c187 + c247 * c248 + c19 * c308;
+                let c312: T = self.hsum[0][0] + c126 * c187 + c150 * c248 + c19 * c19;
+                let c314: T = self.gsum[1] + c185 * c192 + c247 * c253 + c120 * c308;
+                let c316: T = self.hsum[1][0] + c126 * c192 + c150 * c253 + c19 * c120;
+                let c318: T = self.hsum[1][1] + c128 * c192 + c152 * c253 + c120 * c120;
+                let c320: T = self.gsum[2] + c185 * c199 + c247 * c260 + c21 * c308;
+                let c322: T = self.hsum[2][0] + c126 * c199 + c150 * c260 + c19 * c21;
+                let c324: T = self.hsum[2][1] + c128 * c199 + c152 * c260 + c21 * c120;
+                let c326: T = self.hsum[2][2] + c130 * c199 + c154 * c260 + c21 * c21;
+                let c328: T = self.gsum[3] + c185 * c208 + c247 * c269 + c122 * c308;
+                let c330: T = self.hsum[3][0] + c126 * c208 + c150 * c269 + c19 * c122;
+                let c332: T = self.hsum[3][1] + c128 * c208 + c152 * c269 + c120 * c122;
+                let c334: T = self.hsum[3][2] + c130 * c208 + c154 * c269 + c21 * c122;
+                let c336: T = self.hsum[3][3] + c132 * c208 + c156 * c269 + c122 * c122;
+                let c338: T = self.gsum[4] + c185 * c219 + c247 * c280 + c23 * c308;
+                let c340: T = self.hsum[4][0] + c126 * c219 + c150 * c280 + c19 * c23;
+                let c342: T = self.hsum[4][1] + c128 * c219 + c152 * c280 + c23 * c120;
+                let c344: T = self.hsum[4][2] + c130 * c219 + c154 * c280 + c21 * c23;
+                let c346: T = self.hsum[4][3] + c132 * c219 + c156 * c280 + c23 * c122;
+                let c348: T = self.hsum[4][4] + c134 * c219 + c158 * c280 + c23 * c23;
+                let c350: T = self.gsum[5] + c185 * c232 + c247 * c293 + c124 * c308;
+                let c352: T = self.hsum[5][0] + c126 * c232 + c150 * c293 + c19 * c124;
+                let c354: T = self.hsum[5][1] + c128 * c232 + c152 * c293 + c120 * c124;
+                let c356: T = self.hsum[5][2] + c130 * c232 + c154 * c293 + c21 * c124;
+                let c358: T = self.hsum[5][3] + c132 * c232 + c156 * c293 + c122 * c124;
+                let c360: T = self.hsum[5][4] + c134 * c232 + c158 * c293 + c23 * c124;
+                let c362: T = self.hsum[5][5] + c136 * c232 + c160 * c293 + c124 * c124;
                 self.sens[0usize][0usize] = c74;
                 self.sens[0usize][1usize] = c78;
                 self.sens[0usize][2usize] = c82;
@@ -4663,335 +2529,125 @@ for UnicycleLoopedKernels<T> {
             let k: usize = 14usize;
             {
                 {
-                    let c7: T = self.sens[0usize][0usize];
-                    let c8: T = self.sens[0usize][1usize];
-                    let c9: T = self.sens[0usize][2usize];
-                    let c10: T = self.sens[0usize][3usize];
-                    let c11: T = self.sens[0usize][4usize];
-                    let c12: T = self.sens[0usize][5usize];
-                    let c13: T = self.sens[1usize][0usize];
-                    let c14: T = self.sens[1usize][1usize];
-                    let c15: T = self.sens[1usize][2usize];
-                    let c16: T = self.sens[1usize][3usize];
-                    let c17: T = self.sens[1usize][4usize];
-                    let c18: T = self.sens[1usize][5usize];
-                    let c19: T = self.sens[2usize][0usize];
-                    let c20: T = self.sens[2usize][1usize];
-                    let c21: T = self.sens[2usize][2usize];
-                    let c22: T = self.sens[2usize][3usize];
-                    let c23: T = self.sens[2usize][4usize];
-                    let c24: T = self.sens[2usize][5usize];
-                    let c25: T = self.hsum[0usize][0usize];
-                    let c26: T = self.hsum[1usize][0usize];
-                    let c27: T = self.hsum[1usize][1usize];
-                    let c28: T = self.hsum[2usize][0usize];
-                    let c29: T = self.hsum[2usize][1usize];
-                    let c30: T = self.hsum[2usize][2usize];
-                    let c31: T = self.hsum[3usize][0usize];
-                    let c32: T = self.hsum[3usize][1usize];
-                    let c33: T = self.hsum[3usize][2usize];
-                    let c34: T = self.hsum[3usize][3usize];
-                    let c35: T = self.hsum[4usize][0usize];
-                    let c36: T = self.hsum[4usize][1usize];
-                    let c37: T = self.hsum[4usize][2usize];
-                    let c38: T = self.hsum[4usize][3usize];
-                    let c39: T = self.hsum[4usize][4usize];
-                    let c40: T = self.hsum[5usize][0usize];
-                    let c41: T = self.hsum[5usize][1usize];
-                    let c42: T = self.hsum[5usize][2usize];
-                    let c43: T = self.hsum[5usize][3usize];
-                    let c44: T = self.hsum[5usize][4usize];
-                    let c45: T = self.hsum[5usize][5usize];
-                    let c46: T = self.gsum[0usize];
-                    let c47: T = self.gsum[1usize];
-                    let c48: T = self.gsum[2usize];
-                    let c49: T = self.gsum[3usize];
-                    let c50: T = self.gsum[4usize];
-                    let c51: T = self.gsum[5usize];
-                    let c52: T = if k.min(2usize) == 0usize {
+                    let c19: T = self.sens[2][0];
+                    let c20: T = self.sens[2][1];
+                    let c21: T = self.sens[2][2];
+                    let c22: T = self.sens[2][3];
+                    let c23: T = self.sens[2][4];
+                    let c24: T = self.sens[2][5];
+                    let c52: T = if k.min(2) == 0 {
                         <T as ::mpc_runtime::Real>::ONE
                     } else {
                         <T as ::mpc_runtime::Real>::ZERO
                     };
-                    let c53: T = if k.min(2usize) == 1usize {
+                    let c53: T = if k.min(2) == 1 {
                         <T as ::mpc_runtime::Real>::ONE
                     } else {
                         <T as ::mpc_runtime::Real>::ZERO
                     };
-                    let c54: T = if k.min(2usize) == 2usize {
+                    let c54: T = if k.min(2) == 2 {
                         <T as ::mpc_runtime::Real>::ONE
                     } else {
                         <T as ::mpc_runtime::Real>::ZERO
                     };
-                    let c56: T = self.jac[k][0usize];
-                    let c57: T = self.jac[k][1usize];
-                    let c58: T = self.jac[k][2usize];
-                    let c59: T = self.jac[k][3usize];
-                    let c60: T = self.jac[k][4usize];
-                    let c61: T = self.jac[k][5usize];
-                    let c63: T = self.obs[k][0usize];
-                    let c64: T = self.obs[k][1usize];
-                    let c65: T = self.obs[k][2usize];
-                    let c66: T = self.obs_jac[k][0usize];
-                    let c67: T = self.obs_jac[k][1usize];
-                    let c68: T = reference.track[k][0usize];
-                    let c69: T = reference.track[k][1usize];
-                    let c70: T = reference.track[k][2usize];
-                    let c71: T = c19 * c56;
-                    let c72: T = c7 + c71;
-                    let c73: T = c52 * c58;
-                    let c74: T = c72 + c73;
-                    let c75: T = c20 * c56;
-                    let c76: T = c8 + c75;
-                    let c77: T = c52 * c59;
-                    let c78: T = c76 + c77;
-                    let c79: T = c21 * c56;
-                    let c80: T = c9 + c79;
-                    let c81: T = c53 * c58;
-                    let c82: T = c80 + c81;
-                    let c83: T = c22 * c56;
-                    let c84: T = c10 + c83;
-                    let c85: T = c53 * c59;
-                    let c86: T = c84 + c85;
-                    let c87: T = c23 * c56;
-                    let c88: T = c11 + c87;
-                    let c89: T = c54 * c58;
-                    let c90: T = c88 + c89;
-                    let c91: T = c24 * c56;
-                    let c92: T = c12 + c91;
-                    let c93: T = c54 * c59;
-                    let c94: T = c92 + c93;
-                    let c95: T = c19 * c57;
-                    let c96: T = c13 + c95;
-                    let c97: T = c52 * c60;
-                    let c98: T = c96 + c97;
-                    let c99: T = c20 * c57;
-                    let c100: T = c14 + c99;
-                    let c101: T = c52 * c61;
-                    let c102: T = c100 + c101;
-                    let c103: T = c21 * c57;
-                    let c104: T = c15 + c103;
-                    let c105: T = c53 * c60;
-                    let c106: T = c104 + c105;
-                    let c107: T = c22 * c57;
-                    let c108: T = c16 + c107;
-                    let c109: T = c53 * c61;
-                    let c110: T = c108 + c109;
-                    let c111: T = c23 * c57;
-                    let c112: T = c17 + c111;
-                    let c113: T = c54 * c60;
-                    let c114: T = c112 + c113;
-                    let c115: T = c24 * c57;
-                    let c116: T = c18 + c115;
-                    let c117: T = c54 * c61;
-                    let c118: T = c116 + c117;
-                    let c119: T = c52 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-                    let c120: T = c20 + c119;
-                    let c121: T = c53 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-                    let c122: T = c22 + c121;
-                    let c123: T = c54 * <T as ::mpc_runtime::Scalar>::constant(0.1);
-                    let c124: T = c24 + c123;
-                    let c125: T = c19 * c66;
-                    let c126: T = c74 + c125;
-                    let c127: T = c66 * c120;
-                    let c128: T = c78 + c127;
-                    let c129: T = c21 * c66;
-                    let c130: T = c82 + c129;
-                    let c131: T = c66 * c122;
-                    let c132: T = c86 + c131;
-                    let c133: T = c23 * c66;
-                    let c134: T = c90 + c133;
-                    let c135: T = c66 * c124;
-                    let c136: T = c94 + c135;
-                    let c149: T = c19 * c67;
-                    let c150: T = c98 + c149;
-                    let c151: T = c67 * c120;
-                    let c152: T = c102 + c151;
-                    let c153: T = c21 * c67;
-                    let c154: T = c106 + c153;
-                    let c155: T = c67 * c122;
-                    let c156: T = c110 + c155;
-                    let c157: T = c23 * c67;
-                    let c158: T = c114 + c157;
-                    let c159: T = c67 * c124;
-                    let c160: T = c118 + c159;
-                    let c185: T = c63 - c68;
-                    let c187: T = c126 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c188: T = c185 * c187;
-                    let c189: T = c46 + c188;
-                    let c190: T = c126 * c187;
-                    let c191: T = c25 + c190;
-                    let c192: T = c128 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c193: T = c185 * c192;
-                    let c194: T = c47 + c193;
-                    let c195: T = c126 * c192;
-                    let c196: T = c26 + c195;
-                    let c197: T = c128 * c192;
-                    let c198: T = c27 + c197;
-                    let c199: T = c130 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c200: T = c185 * c199;
-                    let c201: T = c48 + c200;
-                    let c202: T = c126 * c199;
-                    let c203: T = c28 + c202;
-                    let c204: T = c128 * c199;
-                    let c205: T = c29 + c204;
-                    let c206: T = c130 * c199;
-                    let c207: T = c30 + c206;
-                    let c208: T = c132 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c209: T = c185 * c208;
-                    let c210: T = c49 + c209;
-                    let c211: T = c126 * c208;
-                    let c212: T = c31 + c211;
-                    let c213: T = c128 * c208;
-                    let c214: T = c32 + c213;
-                    let c215: T = c130 * c208;
-                    let c216: T = c33 + c215;
-                    let c217: T = c132 * c208;
-                    let c218: T = c34 + c217;
-                    let c219: T = c134 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c220: T = c185 * c219;
-                    let c221: T = c50 + c220;
-                    let c222: T = c126 * c219;
-                    let c223: T = c35 + c222;
-                    let c224: T = c128 * c219;
-                    let c225: T = c36 + c224;
-                    let c226: T = c130 * c219;
-                    let c227: T = c37 + c226;
-                    let c228: T = c132 * c219;
-                    let c229: T = c38 + c228;
-                    let c230: T = c134 * c219;
-                    let c231: T = c39 + c230;
-                    let c232: T = c136 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c233: T = c185 * c232;
-                    let c234: T = c51 + c233;
-                    let c235: T = c126 * c232;
-                    let c236: T = c40 + c235;
-                    let c237: T = c128 * c232;
-                    let c238: T = c41 + c237;
-                    let c239: T = c130 * c232;
-                    let c240: T = c42 + c239;
-                    let c241: T = c132 * c232;
-                    let c242: T = c43 + c241;
-                    let c243: T = c134 * c232;
-                    let c244: T = c44 + c243;
-                    let c245: T = c136 * c232;
-                    let c246: T = c45 + c245;
-                    let c247: T = c64 - c69;
-                    let c248: T = c150 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c249: T = c247 * c248;
-                    let c250: T = c189 + c249;
-                    let c251: T = c150 * c248;
-                    let c252: T = c191 + c251;
-                    let c253: T = c152 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c254: T = c247 * c253;
-                    let c255: T = c194 + c254;
-                    let c256: T = c150 * c253;
-                    let c257: T = c196 + c256;
-                    let c258: T = c152 * c253;
-                    let c259: T = c198 + c258;
-                    let c260: T = c154 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c261: T = c247 * c260;
-                    let c262: T = c201 + c261;
-                    let c263: T = c150 * c260;
-                    let c264: T = c203 + c263;
-                    let c265: T = c152 * c260;
-                    let c266: T = c205 + c265;
-                    let c267: T = c154 * c260;
-                    let c268: T = c207 + c267;
-                    let c269: T = c156 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c270: T = c247 * c269;
-                    let c271: T = c210 + c270;
-                    let c272: T = c150 * c269;
-                    let c273: T = c212 + c272;
-                    let c274: T = c152 * c269;
-                    let c275: T = c214 + c274;
-                    let c276: T = c154 * c269;
-                    let c277: T = c216 + c276;
-                    let c278: T = c156 * c269;
-                    let c279: T = c218 + c278;
-                    let c280: T = c158 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c281: T = c247 * c280;
-                    let c282: T = c221 + c281;
-                    let c283: T = c150 * c280;
-                    let c284: T = c223 + c283;
-                    let c285: T = c152 * c280;
-                    let c286: T = c225 + c285;
-                    let c287: T = c154 * c280;
-                    let c288: T = c227 + c287;
-                    let c289: T = c156 * c280;
-                    let c290: T = c229 + c289;
-                    let c291: T = c158 * c280;
-                    let c292: T = c231 + c291;
-                    let c293: T = c160 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c294: T = c247 * c293;
-                    let c295: T = c234 + c294;
-                    let c296: T = c150 * c293;
-                    let c297: T = c236 + c296;
-                    let c298: T = c152 * c293;
-                    let c299: T = c238 + c298;
-                    let c300: T = c154 * c293;
-                    let c301: T = c240 + c300;
-                    let c302: T = c156 * c293;
-                    let c303: T = c242 + c302;
-                    let c304: T = c158 * c293;
-                    let c305: T = c244 + c304;
-                    let c306: T = c160 * c293;
-                    let c307: T = c246 + c306;
-                    let c308: T = c65 - c70;
-                    let c309: T = c19 * c308;
-                    let c310: T = c250 + c309;
-                    let c311: T = c19 * c19;
-                    let c312: T = c252 + c311;
-                    let c313: T = c120 * c308;
-                    let c314: T = c255 + c313;
-                    let c315: T = c19 * c120;
-                    let c316: T = c257 + c315;
-                    let c317: T = c120 * c120;
-                    let c318: T = c259 + c317;
-                    let c319: T = c21 * c308;
-                    let c320: T = c262 + c319;
-                    let c321: T = c19 * c21;
-                    let c322: T = c264 + c321;
-                    let c323: T = c21 * c120;
-                    let c324: T = c266 + c323;
-                    let c325: T = c21 * c21;
-                    let c326: T = c268 + c325;
-                    let c327: T = c122 * c308;
-                    let c328: T = c271 + c327;
-                    let c329: T = c19 * c122;
-                    let c330: T = c273 + c329;
-                    let c331: T = c120 * c122;
-                    let c332: T = c275 + c331;
-                    let c333: T = c21 * c122;
-                    let c334: T = c277 + c333;
-                    let c335: T = c122 * c122;
-                    let c336: T = c279 + c335;
-                    let c337: T = c23 * c308;
-                    let c338: T = c282 + c337;
-                    let c339: T = c19 * c23;
-                    let c340: T = c284 + c339;
-                    let c341: T = c23 * c120;
-                    let c342: T = c286 + c341;
-                    let c343: T = c21 * c23;
-                    let c344: T = c288 + c343;
-                    let c345: T = c23 * c122;
-                    let c346: T = c290 + c345;
-                    let c347: T = c23 * c23;
-                    let c348: T = c292 + c347;
-                    let c349: T = c124 * c308;
-                    let c350: T = c295 + c349;
-                    let c351: T = c19 * c124;
-                    let c352: T = c297 + c351;
-                    let c353: T = c120 * c124;
-                    let c354: T = c299 + c353;
-                    let c355: T = c21 * c124;
-                    let c356: T = c301 + c355;
-                    let c357: T = c122 * c124;
-                    let c358: T = c303 + c357;
-                    let c359: T = c23 * c124;
-                    let c360: T = c305 + c359;
-                    let c361: T = c124 * c124;
-                    let c362: T = c307 + c361;
+                    let c56: T = self.jac[k][0];
+                    let c57: T = self.jac[k][1];
+                    let c58: T = self.jac[k][2];
+                    let c59: T = self.jac[k][3];
+                    let c60: T = self.jac[k][4];
+                    let c61: T = self.jac[k][5];
+                    let c66: T = self.obs_jac[k][0];
+                    let c67: T = self.obs_jac[k][1];
+                    let c74: T = self.sens[0][0] + c19 * c56 + c52 * c58;
+                    let c78: T = self.sens[0][1] + c20 * c56 + c52 * c59;
+                    let c82: T = self.sens[0][2] + c21 * c56 + c53 * c58;
+                    let c86: T = self.sens[0][3] + c22 * c56 + c53 * c59;
+                    let c90: T = self.sens[0][4] + c23 * c56 + c54 * c58;
+                    let c94: T = self.sens[0][5] + c24 * c56 + c54 * c59;
+                    let c98: T = self.sens[1][0] + c19 * c57 + c52 * c60;
+                    let c102: T = self.sens[1][1] + c20 * c57 + c52 * c61;
+                    let c106: T = self.sens[1][2] + c21 * c57 + c53 * c60;
+                    let c110: T = self.sens[1][3] + c22 * c57 + c53 * c61;
+                    let c114: T = self.sens[1][4] + c23 * c57 + c54 * c60;
+                    let c118: T = self.sens[1][5] + c24 * c57 + c54 * c61;
+                    let c120: T = c20 + c52 * T::constant(0.1);
+                    let c122: T = c22 + c53 * T::constant(0.1);
+                    let c124: T = c24 + c54 * T::constant(0.1);
+                    let c126: T = c74 + c19 * c66;
+                    let c128: T = c78 + c66 * c120;
+                    let c130: T = c82 + c21 * c66;
+                    let c132: T = c86 + c66 * c122;
+                    let c134: T = c90 + c23 * c66;
+                    let c136: T = c94 + c66 * c124;
+                    let c150: T = c98 + c19 * c67;
+                    let c152: T = c102 + c67 * c120;
+                    let c154: T = c106 + c21 * c67;
+                    let c156: T = c110 + c67 * c122;
+                    let c158: T = c114 + c23 * c67;
+                    let c160: T = c118 + c67 * c124;
+                    let c185: T = self.obs[k][0] - reference.track[k][0];
+                    let c187: T = c126 * T::constant(20.0);
+                    let c192: T = c128 * T::constant(20.0);
+                    let c199: T = c130 * T::constant(20.0);
+                    let c208: T = c132 * T::constant(20.0);
+                    let c219: T = c134 * T::constant(20.0);
+                    let c232: T = c136 * T::constant(20.0);
+                    let c247: T = self.obs[k][1] - reference.track[k][1];
+                    let c248: T = c150 * T::constant(20.0);
+                    let c253: T = c152 * T::constant(20.0);
+                    let c260: T = c154 * T::constant(20.0);
+                    let c269: T = c156 * T::constant(20.0);
+                    let c280: T = c158 * T::constant(20.0);
+                    let c293: T = c160 * T::constant(20.0);
+                    let c308: T = self.obs[k][2] - reference.track[k][2];
+                    let c310: T = self.gsum[0] + c185 * c187 + c247 * c248 + c19 * c308;
+                    let c312: T = self.hsum[0][0] + c126 * c187 + c150 * c248
+                        + c19 * c19;
+                    let c314: T = self.gsum[1] + c185 * c192 + c247 * c253 + c120 * c308;
+                    let c316: T = self.hsum[1][0] + c126 * c192 + c150 * c253
+                        + c19 * c120;
+                    let c318: T = self.hsum[1][1] + c128 * c192 + c152 * c253
+                        + c120 * c120;
+                    let c320: T = self.gsum[2] + c185 * c199 + c247 * c260 + c21 * c308;
+                    let c322: T = self.hsum[2][0] + c126 * c199 + c150 * c260
+                        + c19 * c21;
+                    let c324: T = self.hsum[2][1] + c128 * c199 + c152 * c260
+                        + c21 * c120;
+                    let c326: T = self.hsum[2][2] + c130 * c199 + c154 * c260
+                        + c21 * c21;
+                    let c328: T = self.gsum[3] + c185 * c208 + c247 * c269 + c122 * c308;
+                    let c330: T = self.hsum[3][0] + c126 * c208 + c150 * c269
+                        + c19 * c122;
+                    let c332: T = self.hsum[3][1] + c128 * c208 + c152 * c269
+                        + c120 * c122;
+                    let c334: T = self.hsum[3][2] + c130 * c208 + c154 * c269
+                        + c21 * c122;
+                    let c336: T = self.hsum[3][3] + c132 * c208 + c156 * c269
+                        + c122 * c122;
+                    let c338: T = self.gsum[4] + c185 * c219 + c247 * c280 + c23 * c308;
+                    let c340: T = self.hsum[4][0] + c126 * c219 + c150 * c280
+                        + c19 * c23;
+                    let c342: T = self.hsum[4][1] + c128 * c219 + c152 * c280
+                        + c23 * c120;
+                    let c344: T = self.hsum[4][2] + c130 * c219 + c154 * c280
+                        + c21 * c23;
+                    let c346: T = self.hsum[4][3] + c132 * c219 + c156 * c280
+                        + c23 * c122;
+                    let c348: T = self.hsum[4][4] + c134 * c219 + c158 * c280
+                        + c23 * c23;
+                    let c350: T = self.gsum[5] + c185 * c232 + c247 * c293 + c124 * c308;
+                    let c352: T = self.hsum[5][0] + c126 * c232 + c150 * c293
+                        + c19 * c124;
+                    let c354: T = self.hsum[5][1] + c128 * c232 + c152 * c293
+                        + c120 * c124;
+                    let c356: T = self.hsum[5][2] + c130 * c232 + c154 * c293
+                        + c21 * c124;
+                    let c358: T = self.hsum[5][3] + c132 * c232 + c156 * c293
+                        + c122 * c124;
+                    let c360: T = self.hsum[5][4] + c134 * c232 + c158 * c293
+                        + c23 * c124;
+                    let c362: T = self.hsum[5][5] + c136 * c232 + c160 * c293
+                        + c124 * c124;
                     self.sens[0usize][0usize] = c74;
                     self.sens[0usize][1usize] = c78;
                     self.sens[0usize][2usize] = c82;
@@ -5059,14 +2715,8 @@ for UnicycleLoopedKernels<T> {
     ) {
         let p = params.scalars();
         let uprev = reference.previous_input.to_array();
-        let lo: [T; 2usize] = [
-            <T as ::mpc_runtime::Scalar>::constant(0.0),
-            <T as ::mpc_runtime::Scalar>::constant(-1.5),
-        ];
-        let hi: [T; 2usize] = [
-            <T as ::mpc_runtime::Scalar>::constant(1.0),
-            <T as ::mpc_runtime::Scalar>::constant(1.5),
-        ];
+        let lo: [T; 2usize] = [T::constant(0.0), T::constant(-1.5)];
+        let hi: [T; 2usize] = [T::constant(1.0), T::constant(1.5)];
         for j in 0..3usize {
             for i in 0..2usize {
                 qp.lb[j * 2usize + i] = lo[i];
@@ -5110,11 +2760,11 @@ for UnicycleLoopedKernels<T> {
             self.jac[k] = jac;
             let (obs, obs_jac) = UnicycleLooped::observe(&next, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let e = obs[2usize] - reference.track[k][2usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(0.5) * e * e;
+            cost += T::constant(0.5) * e * e;
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
             self.obs[k] = obs;
@@ -5129,31 +2779,13 @@ for UnicycleLoopedKernels<T> {
         for k in (0..15usize).rev() {
             let obs = &self.obs[k];
             let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
-            dy[0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(20.0)
-                    * (obs[0usize] - reference.track[k][0usize]);
-            dy[1usize]
-                += <T as ::mpc_runtime::Scalar>::constant(20.0)
-                    * (obs[1usize] - reference.track[k][1usize]);
-            dy[2usize]
-                += <T as ::mpc_runtime::Scalar>::constant(1.0)
-                    * (obs[2usize] - reference.track[k][2usize]);
+            dy[0usize] += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
+            dy[1usize] += T::constant(20.0) * (obs[1usize] - reference.track[k][1usize]);
+            dy[2usize] += T::constant(1.0) * (obs[2usize] - reference.track[k][2usize]);
             let c: [[T; 3usize]; 3usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    self.obs_jac[k][0usize],
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    self.obs_jac[k][1usize],
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                ],
+                [T::constant(1.0), T::constant(0.0), self.obs_jac[k][0usize]],
+                [T::constant(0.0), T::constant(1.0), self.obs_jac[k][1usize]],
+                [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
             ];
             for o in 0..3usize {
                 for i in 0..3usize {
@@ -5163,10 +2795,7 @@ for UnicycleLoopedKernels<T> {
             let b: [[T; 2usize]; 3usize] = [
                 [self.jac[k][2usize], self.jac[k][3usize]],
                 [self.jac[k][4usize], self.jac[k][5usize]],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.1),
-                ],
+                [T::constant(0.0), T::constant(0.1)],
             ];
             let m = k.min(2usize);
             for i in 0..2usize {
@@ -5175,21 +2804,9 @@ for UnicycleLoopedKernels<T> {
                 }
             }
             let a: [[T; 3usize]; 3usize] = [
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    self.jac[k][0usize],
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    self.jac[k][1usize],
-                ],
-                [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                ],
+                [T::constant(1.0), T::constant(0.0), self.jac[k][0usize]],
+                [T::constant(0.0), T::constant(1.0), self.jac[k][1usize]],
+                [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
             ];
             lambda = ::core::array::from_fn(|i| {
                 let mut s = <T as ::mpc_runtime::Real>::ZERO;
@@ -5202,44 +2819,34 @@ for UnicycleLoopedKernels<T> {
         for j in 0..3usize {
             let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
             grad[j * 2usize + 0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.2)
-                    * (moves[j][0usize] - uref[0usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1)
-                        * (moves[j][0usize] - previous);
+                += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                    + T::constant(0.1) * (moves[j][0usize] - previous);
             if j > 0 {
                 grad[(j - 1) * 2usize + 0usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.1)
-                        * (moves[j][0usize] - previous);
+                    -= T::constant(0.1) * (moves[j][0usize] - previous);
             }
         }
         for j in 0..3usize {
             let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
             grad[j * 2usize + 1usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.2)
-                    * (moves[j][1usize] - uref[1usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.1)
-                        * (moves[j][1usize] - previous);
+                += T::constant(0.2) * (moves[j][1usize] - uref[1usize])
+                    + T::constant(0.1) * (moves[j][1usize] - previous);
             if j > 0 {
                 grad[(j - 1) * 2usize + 1usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.1)
-                        * (moves[j][1usize] - previous);
+                    -= T::constant(0.1) * (moves[j][1usize] - previous);
             }
         }
         for j in 0..3usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
         }
         for j in 0..3usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
         }
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -5267,27 +2874,23 @@ for UnicycleLoopedKernels<T> {
             states[k] = x;
             let obs = UnicycleLooped::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let e = obs[2usize] - reference.track[k][2usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(0.5) * e * e;
+            cost += T::constant(0.5) * e * e;
         }
         for j in 0..3usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
         }
         for j in 0..3usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.1) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.05) * d * d;
+            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
         }
         (cost, states)
     }

@@ -194,41 +194,20 @@ impl Vessel {
         u: &[S; 2usize],
         p: &[S; 2usize],
     ) -> [S; 6usize] {
-        let t2: S = x[2usize];
-        let t3: S = x[3usize];
-        let t4: S = x[4usize];
-        let t5: S = x[5usize];
-        let t6: S = u[0usize];
-        let t7: S = u[1usize];
-        let t8: S = p[0usize];
-        let t9: S = p[1usize];
+        let t2: S = x[2];
+        let t3: S = x[3];
+        let t4: S = x[4];
+        let t5: S = x[5];
         let t10: S = ::mpc_runtime::Scalar::cos(t2);
-        let t11: S = t3 * t10;
         let t12: S = ::mpc_runtime::Scalar::sin(t2);
-        let t13: S = t4 * t12;
-        let t14: S = t11 - t13;
-        let t15: S = t8 + t14;
-        let t16: S = t3 * t12;
-        let t17: S = t4 * t10;
-        let t18: S = t16 + t17;
-        let t19: S = t9 + t18;
-        let t21: S = t4 * <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t22: S = t5 * t21;
-        let t23: S = t6 + t22;
-        let t25: S = t3 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t26: S = t23 - t25;
-        let t28: S = t26 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t30: S = t3 * <S as ::mpc_runtime::Scalar>::constant(-25.8);
-        let t31: S = t5 * t30;
-        let t33: S = t4 * <S as ::mpc_runtime::Scalar>::constant(7.0);
-        let t34: S = t31 - t33;
-        let t35: S = t34 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t37: S = t3 * <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964);
-        let t38: S = t4 * t37;
-        let t39: S = t7 + t38;
-        let t41: S = t5 * <S as ::mpc_runtime::Scalar>::constant(1.9);
-        let t42: S = t39 - t41;
-        let t44: S = t42 / <S as ::mpc_runtime::Scalar>::constant(2.76);
+        let t15: S = p[0] + (t3 * t10 - t4 * t12);
+        let t19: S = p[1] + (t3 * t12 + t4 * t10);
+        let t28: S = (u[0] + t5 * (t4 * S::constant(33.8)) - t3 * S::constant(2.0))
+            / S::constant(25.8);
+        let t35: S = (t5 * (t3 * S::constant(-25.8)) - t4 * S::constant(7.0))
+            / S::constant(33.8);
+        let t44: S = (u[1] + t4 * (t3 * S::constant(-7.9999999999999964))
+            - t5 * S::constant(1.9)) / S::constant(2.76);
         [t15, t19, t5, t28, t35, t44]
     }
     /// The discrete model over one sample: the declared dynamics, discretised.
@@ -238,364 +217,148 @@ impl Vessel {
         u: &[S; 2usize],
         p: &[S; 2usize],
     ) -> [S; 6usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t3: S = x[3usize];
-        let t4: S = x[4usize];
-        let t5: S = x[5usize];
-        let t6: S = u[0usize];
-        let t7: S = u[1usize];
-        let t8: S = p[0usize];
-        let t9: S = p[1usize];
+        let t2: S = x[2];
+        let t3: S = x[3];
+        let t4: S = x[4];
+        let t5: S = x[5];
+        let t6: S = u[0];
+        let t7: S = u[1];
+        let t8: S = p[0];
+        let t9: S = p[1];
         let t10: S = ::mpc_runtime::Scalar::cos(t2);
-        let t11: S = t3 * t10;
         let t12: S = ::mpc_runtime::Scalar::sin(t2);
-        let t13: S = t4 * t12;
-        let t14: S = t11 - t13;
-        let t15: S = t8 + t14;
-        let t16: S = t3 * t12;
-        let t17: S = t4 * t10;
-        let t18: S = t16 + t17;
-        let t19: S = t9 + t18;
-        let t21: S = t4 * <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t22: S = t5 * t21;
-        let t23: S = t6 + t22;
-        let t25: S = t3 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t26: S = t23 - t25;
-        let t28: S = t26 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t30: S = t3 * <S as ::mpc_runtime::Scalar>::constant(-25.8);
-        let t31: S = t5 * t30;
-        let t33: S = t4 * <S as ::mpc_runtime::Scalar>::constant(7.0);
-        let t34: S = t31 - t33;
-        let t35: S = t34 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t37: S = t3 * <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964);
-        let t38: S = t4 * t37;
-        let t39: S = t7 + t38;
-        let t41: S = t5 * <S as ::mpc_runtime::Scalar>::constant(1.9);
-        let t42: S = t39 - t41;
-        let t44: S = t42 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t50: S = t5 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t51: S = t2 + t50;
-        let t52: S = t28 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t53: S = t3 + t52;
-        let t54: S = t35 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t55: S = t4 + t54;
-        let t56: S = t44 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t57: S = t5 + t56;
+        let t28: S = (t6 + t5 * (t4 * S::constant(33.8)) - t3 * S::constant(2.0))
+            / S::constant(25.8);
+        let t35: S = (t5 * (t3 * S::constant(-25.8)) - t4 * S::constant(7.0))
+            / S::constant(33.8);
+        let t44: S = (t7 + t4 * (t3 * S::constant(-7.9999999999999964))
+            - t5 * S::constant(1.9)) / S::constant(2.76);
+        let t51: S = t2 + t5 * S::constant(0.05);
+        let t53: S = t3 + t28 * S::constant(0.05);
+        let t55: S = t4 + t35 * S::constant(0.05);
+        let t57: S = t5 + t44 * S::constant(0.05);
         let t58: S = ::mpc_runtime::Scalar::cos(t51);
-        let t59: S = t53 * t58;
         let t60: S = ::mpc_runtime::Scalar::sin(t51);
-        let t61: S = t55 * t60;
-        let t62: S = t59 - t61;
-        let t63: S = t8 + t62;
-        let t64: S = t53 * t60;
-        let t65: S = t55 * t58;
-        let t66: S = t64 + t65;
-        let t67: S = t9 + t66;
-        let t68: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t55;
-        let t69: S = t57 * t68;
-        let t70: S = t6 + t69;
-        let t71: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t53;
-        let t72: S = t70 - t71;
-        let t73: S = t72 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t74: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t53;
-        let t75: S = t57 * t74;
-        let t76: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t55;
-        let t77: S = t75 - t76;
-        let t78: S = t77 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t79: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964) * t53;
-        let t80: S = t55 * t79;
-        let t81: S = t7 + t80;
-        let t82: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t57;
-        let t83: S = t81 - t82;
-        let t84: S = t83 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t89: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t57;
-        let t90: S = t2 + t89;
-        let t91: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t73;
-        let t92: S = t3 + t91;
-        let t93: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t78;
-        let t94: S = t4 + t93;
-        let t95: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t84;
-        let t96: S = t5 + t95;
+        let t73: S = (t6 + t57 * (S::constant(33.8) * t55) - S::constant(2.0) * t53)
+            / S::constant(25.8);
+        let t78: S = (t57 * (S::constant(-25.8) * t53) - S::constant(7.0) * t55)
+            / S::constant(33.8);
+        let t84: S = (t7 + t55 * (S::constant(-7.9999999999999964) * t53)
+            - S::constant(1.9) * t57) / S::constant(2.76);
+        let t90: S = t2 + S::constant(0.05) * t57;
+        let t92: S = t3 + S::constant(0.05) * t73;
+        let t94: S = t4 + S::constant(0.05) * t78;
+        let t96: S = t5 + S::constant(0.05) * t84;
         let t97: S = ::mpc_runtime::Scalar::cos(t90);
-        let t98: S = t92 * t97;
         let t99: S = ::mpc_runtime::Scalar::sin(t90);
-        let t100: S = t94 * t99;
-        let t101: S = t98 - t100;
-        let t102: S = t8 + t101;
-        let t103: S = t92 * t99;
-        let t104: S = t94 * t97;
-        let t105: S = t103 + t104;
-        let t106: S = t9 + t105;
-        let t107: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t94;
-        let t108: S = t96 * t107;
-        let t109: S = t6 + t108;
-        let t110: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t92;
-        let t111: S = t109 - t110;
-        let t112: S = t111 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t113: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t92;
-        let t114: S = t96 * t113;
-        let t115: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t94;
-        let t116: S = t114 - t115;
-        let t117: S = t116 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t118: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964) * t92;
-        let t119: S = t94 * t118;
-        let t120: S = t7 + t119;
-        let t121: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t96;
-        let t122: S = t120 - t121;
-        let t123: S = t122 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t129: S = t96 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t130: S = t2 + t129;
-        let t131: S = t112 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t132: S = t3 + t131;
-        let t133: S = t117 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t134: S = t4 + t133;
-        let t135: S = t123 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t136: S = t5 + t135;
+        let t112: S = (t6 + t96 * (S::constant(33.8) * t94) - S::constant(2.0) * t92)
+            / S::constant(25.8);
+        let t117: S = (t96 * (S::constant(-25.8) * t92) - S::constant(7.0) * t94)
+            / S::constant(33.8);
+        let t123: S = (t7 + t94 * (S::constant(-7.9999999999999964) * t92)
+            - S::constant(1.9) * t96) / S::constant(2.76);
+        let t130: S = t2 + t96 * S::constant(0.1);
+        let t132: S = t3 + t112 * S::constant(0.1);
+        let t134: S = t4 + t117 * S::constant(0.1);
+        let t136: S = t5 + t123 * S::constant(0.1);
         let t137: S = ::mpc_runtime::Scalar::cos(t130);
-        let t138: S = t132 * t137;
         let t139: S = ::mpc_runtime::Scalar::sin(t130);
-        let t140: S = t134 * t139;
-        let t141: S = t138 - t140;
-        let t142: S = t8 + t141;
-        let t143: S = t132 * t139;
-        let t144: S = t134 * t137;
-        let t145: S = t143 + t144;
-        let t146: S = t9 + t145;
-        let t147: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t134;
-        let t148: S = t136 * t147;
-        let t149: S = t6 + t148;
-        let t150: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t132;
-        let t151: S = t149 - t150;
-        let t152: S = t151 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t153: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t132;
-        let t154: S = t136 * t153;
-        let t155: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t134;
-        let t156: S = t154 - t155;
-        let t157: S = t156 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t158: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964) * t132;
-        let t159: S = t134 * t158;
-        let t160: S = t7 + t159;
-        let t161: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t136;
-        let t162: S = t160 - t161;
-        let t163: S = t162 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t164: S = t63 + t102;
-        let t165: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t164;
-        let t166: S = t15 + t165;
-        let t167: S = t142 + t166;
-        let t169: S = t167
-            * <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666);
-        let t170: S = t0 + t169;
-        let t171: S = t67 + t106;
-        let t172: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t171;
-        let t173: S = t19 + t172;
-        let t174: S = t146 + t173;
-        let t175: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t174;
-        let t176: S = t1 + t175;
-        let t177: S = t57 + t96;
-        let t178: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t177;
-        let t179: S = t5 + t178;
-        let t180: S = t136 + t179;
-        let t181: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t180;
-        let t182: S = t2 + t181;
-        let t183: S = t73 + t112;
-        let t184: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t183;
-        let t185: S = t28 + t184;
-        let t186: S = t152 + t185;
-        let t187: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t186;
-        let t188: S = t3 + t187;
-        let t189: S = t78 + t117;
-        let t190: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t189;
-        let t191: S = t35 + t190;
-        let t192: S = t157 + t191;
-        let t193: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t192;
-        let t194: S = t4 + t193;
-        let t195: S = t84 + t123;
-        let t196: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t195;
-        let t197: S = t44 + t196;
-        let t198: S = t163 + t197;
-        let t199: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t198;
-        let t200: S = t5 + t199;
+        let t182: S = t2
+            + S::constant(0.016666666666666666)
+                * (t136 + (t5 + S::constant(2.0) * (t57 + t96)));
+        let t188: S = t3
+            + S::constant(0.016666666666666666)
+                * ((t6 + t136 * (S::constant(33.8) * t134) - S::constant(2.0) * t132)
+                    / S::constant(25.8) + (t28 + S::constant(2.0) * (t73 + t112)));
+        let t194: S = t4
+            + S::constant(0.016666666666666666)
+                * ((t136 * (S::constant(-25.8) * t132) - S::constant(7.0) * t134)
+                    / S::constant(33.8) + (t35 + S::constant(2.0) * (t78 + t117)));
+        let t200: S = t5
+            + S::constant(0.016666666666666666)
+                * ((t7 + t134 * (S::constant(-7.9999999999999964) * t132)
+                    - S::constant(1.9) * t136) / S::constant(2.76)
+                    + (t44 + S::constant(2.0) * (t84 + t123)));
         let t201: S = ::mpc_runtime::Scalar::cos(t182);
-        let t202: S = t188 * t201;
         let t203: S = ::mpc_runtime::Scalar::sin(t182);
-        let t204: S = t194 * t203;
-        let t205: S = t202 - t204;
-        let t206: S = t8 + t205;
-        let t207: S = t188 * t203;
-        let t208: S = t194 * t201;
-        let t209: S = t207 + t208;
-        let t210: S = t9 + t209;
-        let t211: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t194;
-        let t212: S = t200 * t211;
-        let t213: S = t6 + t212;
-        let t214: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t188;
-        let t215: S = t213 - t214;
-        let t216: S = t215 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t217: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t188;
-        let t218: S = t200 * t217;
-        let t219: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t194;
-        let t220: S = t218 - t219;
-        let t221: S = t220 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t222: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964) * t188;
-        let t223: S = t194 * t222;
-        let t224: S = t7 + t223;
-        let t225: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t200;
-        let t226: S = t224 - t225;
-        let t227: S = t226 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t232: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t200;
-        let t233: S = t182 + t232;
-        let t234: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t216;
-        let t235: S = t188 + t234;
-        let t236: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t221;
-        let t237: S = t194 + t236;
-        let t238: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t227;
-        let t239: S = t200 + t238;
+        let t216: S = (t6 + t200 * (S::constant(33.8) * t194) - S::constant(2.0) * t188)
+            / S::constant(25.8);
+        let t221: S = (t200 * (S::constant(-25.8) * t188) - S::constant(7.0) * t194)
+            / S::constant(33.8);
+        let t227: S = (t7 + t194 * (S::constant(-7.9999999999999964) * t188)
+            - S::constant(1.9) * t200) / S::constant(2.76);
+        let t233: S = t182 + S::constant(0.05) * t200;
+        let t235: S = t188 + S::constant(0.05) * t216;
+        let t237: S = t194 + S::constant(0.05) * t221;
+        let t239: S = t200 + S::constant(0.05) * t227;
         let t240: S = ::mpc_runtime::Scalar::cos(t233);
-        let t241: S = t235 * t240;
         let t242: S = ::mpc_runtime::Scalar::sin(t233);
-        let t243: S = t237 * t242;
-        let t244: S = t241 - t243;
-        let t245: S = t8 + t244;
-        let t246: S = t235 * t242;
-        let t247: S = t237 * t240;
-        let t248: S = t246 + t247;
-        let t249: S = t9 + t248;
-        let t250: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t237;
-        let t251: S = t239 * t250;
-        let t252: S = t6 + t251;
-        let t253: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t235;
-        let t254: S = t252 - t253;
-        let t255: S = t254 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t256: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t235;
-        let t257: S = t239 * t256;
-        let t258: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t237;
-        let t259: S = t257 - t258;
-        let t260: S = t259 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t261: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964) * t235;
-        let t262: S = t237 * t261;
-        let t263: S = t7 + t262;
-        let t264: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t239;
-        let t265: S = t263 - t264;
-        let t266: S = t265 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t271: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t239;
-        let t272: S = t182 + t271;
-        let t273: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t255;
-        let t274: S = t188 + t273;
-        let t275: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t260;
-        let t276: S = t194 + t275;
-        let t277: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t266;
-        let t278: S = t200 + t277;
+        let t255: S = (t6 + t239 * (S::constant(33.8) * t237) - S::constant(2.0) * t235)
+            / S::constant(25.8);
+        let t260: S = (t239 * (S::constant(-25.8) * t235) - S::constant(7.0) * t237)
+            / S::constant(33.8);
+        let t266: S = (t7 + t237 * (S::constant(-7.9999999999999964) * t235)
+            - S::constant(1.9) * t239) / S::constant(2.76);
+        let t272: S = t182 + S::constant(0.05) * t239;
+        let t274: S = t188 + S::constant(0.05) * t255;
+        let t276: S = t194 + S::constant(0.05) * t260;
+        let t278: S = t200 + S::constant(0.05) * t266;
         let t279: S = ::mpc_runtime::Scalar::cos(t272);
-        let t280: S = t274 * t279;
         let t281: S = ::mpc_runtime::Scalar::sin(t272);
-        let t282: S = t276 * t281;
-        let t283: S = t280 - t282;
-        let t284: S = t8 + t283;
-        let t285: S = t274 * t281;
-        let t286: S = t276 * t279;
-        let t287: S = t285 + t286;
-        let t288: S = t9 + t287;
-        let t289: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t276;
-        let t290: S = t278 * t289;
-        let t291: S = t6 + t290;
-        let t292: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t274;
-        let t293: S = t291 - t292;
-        let t294: S = t293 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t295: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t274;
-        let t296: S = t278 * t295;
-        let t297: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t276;
-        let t298: S = t296 - t297;
-        let t299: S = t298 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t300: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964) * t274;
-        let t301: S = t276 * t300;
-        let t302: S = t7 + t301;
-        let t303: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t278;
-        let t304: S = t302 - t303;
-        let t305: S = t304 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t310: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t278;
-        let t311: S = t182 + t310;
-        let t312: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t294;
-        let t313: S = t188 + t312;
-        let t314: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t299;
-        let t315: S = t194 + t314;
-        let t316: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t305;
-        let t317: S = t200 + t316;
+        let t294: S = (t6 + t278 * (S::constant(33.8) * t276) - S::constant(2.0) * t274)
+            / S::constant(25.8);
+        let t299: S = (t278 * (S::constant(-25.8) * t274) - S::constant(7.0) * t276)
+            / S::constant(33.8);
+        let t305: S = (t7 + t276 * (S::constant(-7.9999999999999964) * t274)
+            - S::constant(1.9) * t278) / S::constant(2.76);
+        let t311: S = t182 + S::constant(0.1) * t278;
+        let t313: S = t188 + S::constant(0.1) * t294;
+        let t315: S = t194 + S::constant(0.1) * t299;
+        let t317: S = t200 + S::constant(0.1) * t305;
         let t318: S = ::mpc_runtime::Scalar::cos(t311);
-        let t319: S = t313 * t318;
         let t320: S = ::mpc_runtime::Scalar::sin(t311);
-        let t321: S = t315 * t320;
-        let t322: S = t319 - t321;
-        let t323: S = t8 + t322;
-        let t324: S = t313 * t320;
-        let t325: S = t315 * t318;
-        let t326: S = t324 + t325;
-        let t327: S = t9 + t326;
-        let t328: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t315;
-        let t329: S = t317 * t328;
-        let t330: S = t6 + t329;
-        let t331: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t313;
-        let t332: S = t330 - t331;
-        let t333: S = t332 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t334: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t313;
-        let t335: S = t317 * t334;
-        let t336: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t315;
-        let t337: S = t335 - t336;
-        let t338: S = t337 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t339: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964) * t313;
-        let t340: S = t315 * t339;
-        let t341: S = t7 + t340;
-        let t342: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t317;
-        let t343: S = t341 - t342;
-        let t344: S = t343 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t345: S = t245 + t284;
-        let t346: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t345;
-        let t347: S = t206 + t346;
-        let t348: S = t323 + t347;
-        let t349: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t348;
-        let t350: S = t170 + t349;
-        let t351: S = t249 + t288;
-        let t352: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t351;
-        let t353: S = t210 + t352;
-        let t354: S = t327 + t353;
-        let t355: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t354;
-        let t356: S = t176 + t355;
-        let t357: S = t239 + t278;
-        let t358: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t357;
-        let t359: S = t200 + t358;
-        let t360: S = t317 + t359;
-        let t361: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t360;
-        let t362: S = t182 + t361;
-        let t363: S = t255 + t294;
-        let t364: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t363;
-        let t365: S = t216 + t364;
-        let t366: S = t333 + t365;
-        let t367: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t366;
-        let t368: S = t188 + t367;
-        let t369: S = t260 + t299;
-        let t370: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t369;
-        let t371: S = t221 + t370;
-        let t372: S = t338 + t371;
-        let t373: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t372;
-        let t374: S = t194 + t373;
-        let t375: S = t266 + t305;
-        let t376: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t375;
-        let t377: S = t227 + t376;
-        let t378: S = t344 + t377;
-        let t379: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t378;
-        let t380: S = t200 + t379;
+        let t350: S = x[0]
+            + (t8 + (t132 * t137 - t134 * t139)
+                + (t8 + (t3 * t10 - t4 * t12)
+                    + S::constant(2.0)
+                        * (t8 + (t53 * t58 - t55 * t60)
+                            + (t8 + (t92 * t97 - t94 * t99)))))
+                * S::constant(0.016666666666666666)
+            + S::constant(0.016666666666666666)
+                * (t8 + (t313 * t318 - t315 * t320)
+                    + (t8 + (t188 * t201 - t194 * t203)
+                        + S::constant(2.0)
+                            * (t8 + (t235 * t240 - t237 * t242)
+                                + (t8 + (t274 * t279 - t276 * t281)))));
+        let t356: S = x[1]
+            + S::constant(0.016666666666666666)
+                * (t9 + (t132 * t139 + t134 * t137)
+                    + (t9 + (t3 * t12 + t4 * t10)
+                        + S::constant(2.0)
+                            * (t9 + (t53 * t60 + t55 * t58)
+                                + (t9 + (t92 * t99 + t94 * t97)))))
+            + S::constant(0.016666666666666666)
+                * (t9 + (t313 * t320 + t315 * t318)
+                    + (t9 + (t188 * t203 + t194 * t201)
+                        + S::constant(2.0)
+                            * (t9 + (t235 * t242 + t237 * t240)
+                                + (t9 + (t274 * t281 + t276 * t279)))));
+        let t362: S = t182
+            + S::constant(0.016666666666666666)
+                * (t317 + (t200 + S::constant(2.0) * (t239 + t278)));
+        let t368: S = t188
+            + S::constant(0.016666666666666666)
+                * ((t6 + t317 * (S::constant(33.8) * t315) - S::constant(2.0) * t313)
+                    / S::constant(25.8) + (t216 + S::constant(2.0) * (t255 + t294)));
+        let t374: S = t194
+            + S::constant(0.016666666666666666)
+                * ((t317 * (S::constant(-25.8) * t313) - S::constant(7.0) * t315)
+                    / S::constant(33.8) + (t221 + S::constant(2.0) * (t260 + t299)));
+        let t380: S = t200
+            + S::constant(0.016666666666666666)
+                * ((t7 + t315 * (S::constant(-7.9999999999999964) * t313)
+                    - S::constant(1.9) * t317) / S::constant(2.76)
+                    + (t227 + S::constant(2.0) * (t266 + t305)));
         [t350, t356, t362, t368, t374, t380]
     }
     /// The declared outputs.
@@ -615,2258 +378,816 @@ impl Vessel {
         u: &[S; 2usize],
         p: &[S; 2usize],
     ) -> ([S; 6usize], [S; 32usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t2: S = x[2usize];
-        let t3: S = x[3usize];
-        let t4: S = x[4usize];
-        let t5: S = x[5usize];
-        let t6: S = u[0usize];
-        let t7: S = u[1usize];
-        let t8: S = p[0usize];
-        let t9: S = p[1usize];
+        let t2: S = x[2];
+        let t3: S = x[3];
+        let t4: S = x[4];
+        let t5: S = x[5];
+        let t6: S = u[0];
+        let t7: S = u[1];
+        let t8: S = p[0];
+        let t9: S = p[1];
         let t10: S = ::mpc_runtime::Scalar::cos(t2);
         let t11: S = t3 * t10;
         let t12: S = ::mpc_runtime::Scalar::sin(t2);
-        let t13: S = t4 * t12;
-        let t14: S = t11 - t13;
-        let t15: S = t8 + t14;
-        let t16: S = t3 * t12;
         let t17: S = t4 * t10;
-        let t18: S = t16 + t17;
-        let t19: S = t9 + t18;
-        let t21: S = t4 * <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t22: S = t5 * t21;
-        let t23: S = t6 + t22;
-        let t25: S = t3 * <S as ::mpc_runtime::Scalar>::constant(2.0);
-        let t26: S = t23 - t25;
-        let t28: S = t26 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t30: S = t3 * <S as ::mpc_runtime::Scalar>::constant(-25.8);
-        let t31: S = t5 * t30;
-        let t33: S = t4 * <S as ::mpc_runtime::Scalar>::constant(7.0);
-        let t34: S = t31 - t33;
-        let t35: S = t34 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t37: S = t3 * <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964);
-        let t38: S = t4 * t37;
-        let t39: S = t7 + t38;
-        let t41: S = t5 * <S as ::mpc_runtime::Scalar>::constant(1.9);
-        let t42: S = t39 - t41;
-        let t44: S = t42 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t50: S = t5 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t51: S = t2 + t50;
-        let t52: S = t28 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t53: S = t3 + t52;
-        let t54: S = t35 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t55: S = t4 + t54;
-        let t56: S = t44 * <S as ::mpc_runtime::Scalar>::constant(0.05);
-        let t57: S = t5 + t56;
+        let t21: S = t4 * S::constant(33.8);
+        let t28: S = (t6 + t5 * t21 - t3 * S::constant(2.0)) / S::constant(25.8);
+        let t30: S = t3 * S::constant(-25.8);
+        let t35: S = (t5 * t30 - t4 * S::constant(7.0)) / S::constant(33.8);
+        let t37: S = t3 * S::constant(-7.9999999999999964);
+        let t44: S = (t7 + t4 * t37 - t5 * S::constant(1.9)) / S::constant(2.76);
+        let t51: S = t2 + t5 * S::constant(0.05);
+        let t53: S = t3 + t28 * S::constant(0.05);
+        let t55: S = t4 + t35 * S::constant(0.05);
+        let t57: S = t5 + t44 * S::constant(0.05);
         let t58: S = ::mpc_runtime::Scalar::cos(t51);
         let t59: S = t53 * t58;
         let t60: S = ::mpc_runtime::Scalar::sin(t51);
-        let t61: S = t55 * t60;
-        let t62: S = t59 - t61;
-        let t63: S = t8 + t62;
-        let t64: S = t53 * t60;
         let t65: S = t55 * t58;
-        let t66: S = t64 + t65;
-        let t67: S = t9 + t66;
-        let t68: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t55;
-        let t69: S = t57 * t68;
-        let t70: S = t6 + t69;
-        let t71: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t53;
-        let t72: S = t70 - t71;
-        let t73: S = t72 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t74: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t53;
-        let t75: S = t57 * t74;
-        let t76: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t55;
-        let t77: S = t75 - t76;
-        let t78: S = t77 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t79: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964) * t53;
-        let t80: S = t55 * t79;
-        let t81: S = t7 + t80;
-        let t82: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t57;
-        let t83: S = t81 - t82;
-        let t84: S = t83 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t89: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t57;
-        let t90: S = t2 + t89;
-        let t91: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t73;
-        let t92: S = t3 + t91;
-        let t93: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t78;
-        let t94: S = t4 + t93;
-        let t95: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t84;
-        let t96: S = t5 + t95;
+        let t68: S = S::constant(33.8) * t55;
+        let t73: S = (t6 + t57 * t68 - S::constant(2.0) * t53) / S::constant(25.8);
+        let t74: S = S::constant(-25.8) * t53;
+        let t78: S = (t57 * t74 - S::constant(7.0) * t55) / S::constant(33.8);
+        let t79: S = S::constant(-7.9999999999999964) * t53;
+        let t84: S = (t7 + t55 * t79 - S::constant(1.9) * t57) / S::constant(2.76);
+        let t90: S = t2 + S::constant(0.05) * t57;
+        let t92: S = t3 + S::constant(0.05) * t73;
+        let t94: S = t4 + S::constant(0.05) * t78;
+        let t96: S = t5 + S::constant(0.05) * t84;
         let t97: S = ::mpc_runtime::Scalar::cos(t90);
         let t98: S = t92 * t97;
         let t99: S = ::mpc_runtime::Scalar::sin(t90);
-        let t100: S = t94 * t99;
-        let t101: S = t98 - t100;
-        let t102: S = t8 + t101;
-        let t103: S = t92 * t99;
         let t104: S = t94 * t97;
-        let t105: S = t103 + t104;
-        let t106: S = t9 + t105;
-        let t107: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t94;
-        let t108: S = t96 * t107;
-        let t109: S = t6 + t108;
-        let t110: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t92;
-        let t111: S = t109 - t110;
-        let t112: S = t111 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t113: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t92;
-        let t114: S = t96 * t113;
-        let t115: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t94;
-        let t116: S = t114 - t115;
-        let t117: S = t116 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t118: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964) * t92;
-        let t119: S = t94 * t118;
-        let t120: S = t7 + t119;
-        let t121: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t96;
-        let t122: S = t120 - t121;
-        let t123: S = t122 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t129: S = t96 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t130: S = t2 + t129;
-        let t131: S = t112 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t132: S = t3 + t131;
-        let t133: S = t117 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t134: S = t4 + t133;
-        let t135: S = t123 * <S as ::mpc_runtime::Scalar>::constant(0.1);
-        let t136: S = t5 + t135;
+        let t107: S = S::constant(33.8) * t94;
+        let t112: S = (t6 + t96 * t107 - S::constant(2.0) * t92) / S::constant(25.8);
+        let t113: S = S::constant(-25.8) * t92;
+        let t117: S = (t96 * t113 - S::constant(7.0) * t94) / S::constant(33.8);
+        let t118: S = S::constant(-7.9999999999999964) * t92;
+        let t123: S = (t7 + t94 * t118 - S::constant(1.9) * t96) / S::constant(2.76);
+        let t130: S = t2 + t96 * S::constant(0.1);
+        let t132: S = t3 + t112 * S::constant(0.1);
+        let t134: S = t4 + t117 * S::constant(0.1);
+        let t136: S = t5 + t123 * S::constant(0.1);
         let t137: S = ::mpc_runtime::Scalar::cos(t130);
         let t138: S = t132 * t137;
         let t139: S = ::mpc_runtime::Scalar::sin(t130);
-        let t140: S = t134 * t139;
-        let t141: S = t138 - t140;
-        let t142: S = t8 + t141;
-        let t143: S = t132 * t139;
         let t144: S = t134 * t137;
-        let t145: S = t143 + t144;
-        let t146: S = t9 + t145;
-        let t147: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t134;
-        let t148: S = t136 * t147;
-        let t149: S = t6 + t148;
-        let t150: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t132;
-        let t151: S = t149 - t150;
-        let t152: S = t151 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t153: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t132;
-        let t154: S = t136 * t153;
-        let t155: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t134;
-        let t156: S = t154 - t155;
-        let t157: S = t156 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t158: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964) * t132;
-        let t159: S = t134 * t158;
-        let t160: S = t7 + t159;
-        let t161: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t136;
-        let t162: S = t160 - t161;
-        let t163: S = t162 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t164: S = t63 + t102;
-        let t165: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t164;
-        let t166: S = t15 + t165;
-        let t167: S = t142 + t166;
-        let t169: S = t167
-            * <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666);
-        let t170: S = t0 + t169;
-        let t171: S = t67 + t106;
-        let t172: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t171;
-        let t173: S = t19 + t172;
-        let t174: S = t146 + t173;
-        let t175: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t174;
-        let t176: S = t1 + t175;
-        let t177: S = t57 + t96;
-        let t178: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t177;
-        let t179: S = t5 + t178;
-        let t180: S = t136 + t179;
-        let t181: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t180;
-        let t182: S = t2 + t181;
-        let t183: S = t73 + t112;
-        let t184: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t183;
-        let t185: S = t28 + t184;
-        let t186: S = t152 + t185;
-        let t187: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t186;
-        let t188: S = t3 + t187;
-        let t189: S = t78 + t117;
-        let t190: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t189;
-        let t191: S = t35 + t190;
-        let t192: S = t157 + t191;
-        let t193: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t192;
-        let t194: S = t4 + t193;
-        let t195: S = t84 + t123;
-        let t196: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t195;
-        let t197: S = t44 + t196;
-        let t198: S = t163 + t197;
-        let t199: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t198;
-        let t200: S = t5 + t199;
+        let t147: S = S::constant(33.8) * t134;
+        let t153: S = S::constant(-25.8) * t132;
+        let t158: S = S::constant(-7.9999999999999964) * t132;
+        let t182: S = t2
+            + S::constant(0.016666666666666666)
+                * (t136 + (t5 + S::constant(2.0) * (t57 + t96)));
+        let t188: S = t3
+            + S::constant(0.016666666666666666)
+                * ((t6 + t136 * t147 - S::constant(2.0) * t132) / S::constant(25.8)
+                    + (t28 + S::constant(2.0) * (t73 + t112)));
+        let t194: S = t4
+            + S::constant(0.016666666666666666)
+                * ((t136 * t153 - S::constant(7.0) * t134) / S::constant(33.8)
+                    + (t35 + S::constant(2.0) * (t78 + t117)));
+        let t200: S = t5
+            + S::constant(0.016666666666666666)
+                * ((t7 + t134 * t158 - S::constant(1.9) * t136) / S::constant(2.76)
+                    + (t44 + S::constant(2.0) * (t84 + t123)));
         let t201: S = ::mpc_runtime::Scalar::cos(t182);
         let t202: S = t188 * t201;
         let t203: S = ::mpc_runtime::Scalar::sin(t182);
-        let t204: S = t194 * t203;
-        let t205: S = t202 - t204;
-        let t206: S = t8 + t205;
-        let t207: S = t188 * t203;
         let t208: S = t194 * t201;
-        let t209: S = t207 + t208;
-        let t210: S = t9 + t209;
-        let t211: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t194;
-        let t212: S = t200 * t211;
-        let t213: S = t6 + t212;
-        let t214: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t188;
-        let t215: S = t213 - t214;
-        let t216: S = t215 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t217: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t188;
-        let t218: S = t200 * t217;
-        let t219: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t194;
-        let t220: S = t218 - t219;
-        let t221: S = t220 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t222: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964) * t188;
-        let t223: S = t194 * t222;
-        let t224: S = t7 + t223;
-        let t225: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t200;
-        let t226: S = t224 - t225;
-        let t227: S = t226 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t232: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t200;
-        let t233: S = t182 + t232;
-        let t234: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t216;
-        let t235: S = t188 + t234;
-        let t236: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t221;
-        let t237: S = t194 + t236;
-        let t238: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t227;
-        let t239: S = t200 + t238;
+        let t211: S = S::constant(33.8) * t194;
+        let t216: S = (t6 + t200 * t211 - S::constant(2.0) * t188) / S::constant(25.8);
+        let t217: S = S::constant(-25.8) * t188;
+        let t221: S = (t200 * t217 - S::constant(7.0) * t194) / S::constant(33.8);
+        let t222: S = S::constant(-7.9999999999999964) * t188;
+        let t227: S = (t7 + t194 * t222 - S::constant(1.9) * t200) / S::constant(2.76);
+        let t233: S = t182 + S::constant(0.05) * t200;
+        let t235: S = t188 + S::constant(0.05) * t216;
+        let t237: S = t194 + S::constant(0.05) * t221;
+        let t239: S = t200 + S::constant(0.05) * t227;
         let t240: S = ::mpc_runtime::Scalar::cos(t233);
         let t241: S = t235 * t240;
         let t242: S = ::mpc_runtime::Scalar::sin(t233);
-        let t243: S = t237 * t242;
-        let t244: S = t241 - t243;
-        let t245: S = t8 + t244;
-        let t246: S = t235 * t242;
         let t247: S = t237 * t240;
-        let t248: S = t246 + t247;
-        let t249: S = t9 + t248;
-        let t250: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t237;
-        let t251: S = t239 * t250;
-        let t252: S = t6 + t251;
-        let t253: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t235;
-        let t254: S = t252 - t253;
-        let t255: S = t254 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t256: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t235;
-        let t257: S = t239 * t256;
-        let t258: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t237;
-        let t259: S = t257 - t258;
-        let t260: S = t259 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t261: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964) * t235;
-        let t262: S = t237 * t261;
-        let t263: S = t7 + t262;
-        let t264: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t239;
-        let t265: S = t263 - t264;
-        let t266: S = t265 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t271: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t239;
-        let t272: S = t182 + t271;
-        let t273: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t255;
-        let t274: S = t188 + t273;
-        let t275: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t260;
-        let t276: S = t194 + t275;
-        let t277: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t266;
-        let t278: S = t200 + t277;
+        let t250: S = S::constant(33.8) * t237;
+        let t255: S = (t6 + t239 * t250 - S::constant(2.0) * t235) / S::constant(25.8);
+        let t256: S = S::constant(-25.8) * t235;
+        let t260: S = (t239 * t256 - S::constant(7.0) * t237) / S::constant(33.8);
+        let t261: S = S::constant(-7.9999999999999964) * t235;
+        let t266: S = (t7 + t237 * t261 - S::constant(1.9) * t239) / S::constant(2.76);
+        let t272: S = t182 + S::constant(0.05) * t239;
+        let t274: S = t188 + S::constant(0.05) * t255;
+        let t276: S = t194 + S::constant(0.05) * t260;
+        let t278: S = t200 + S::constant(0.05) * t266;
         let t279: S = ::mpc_runtime::Scalar::cos(t272);
         let t280: S = t274 * t279;
         let t281: S = ::mpc_runtime::Scalar::sin(t272);
-        let t282: S = t276 * t281;
-        let t283: S = t280 - t282;
-        let t284: S = t8 + t283;
-        let t285: S = t274 * t281;
         let t286: S = t276 * t279;
-        let t287: S = t285 + t286;
-        let t288: S = t9 + t287;
-        let t289: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t276;
-        let t290: S = t278 * t289;
-        let t291: S = t6 + t290;
-        let t292: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t274;
-        let t293: S = t291 - t292;
-        let t294: S = t293 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t295: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t274;
-        let t296: S = t278 * t295;
-        let t297: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t276;
-        let t298: S = t296 - t297;
-        let t299: S = t298 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t300: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964) * t274;
-        let t301: S = t276 * t300;
-        let t302: S = t7 + t301;
-        let t303: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t278;
-        let t304: S = t302 - t303;
-        let t305: S = t304 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t310: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t278;
-        let t311: S = t182 + t310;
-        let t312: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t294;
-        let t313: S = t188 + t312;
-        let t314: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t299;
-        let t315: S = t194 + t314;
-        let t316: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t305;
-        let t317: S = t200 + t316;
+        let t289: S = S::constant(33.8) * t276;
+        let t294: S = (t6 + t278 * t289 - S::constant(2.0) * t274) / S::constant(25.8);
+        let t295: S = S::constant(-25.8) * t274;
+        let t299: S = (t278 * t295 - S::constant(7.0) * t276) / S::constant(33.8);
+        let t300: S = S::constant(-7.9999999999999964) * t274;
+        let t305: S = (t7 + t276 * t300 - S::constant(1.9) * t278) / S::constant(2.76);
+        let t311: S = t182 + S::constant(0.1) * t278;
+        let t313: S = t188 + S::constant(0.1) * t294;
+        let t315: S = t194 + S::constant(0.1) * t299;
+        let t317: S = t200 + S::constant(0.1) * t305;
         let t318: S = ::mpc_runtime::Scalar::cos(t311);
         let t319: S = t313 * t318;
         let t320: S = ::mpc_runtime::Scalar::sin(t311);
-        let t321: S = t315 * t320;
-        let t322: S = t319 - t321;
-        let t323: S = t8 + t322;
-        let t324: S = t313 * t320;
         let t325: S = t315 * t318;
-        let t326: S = t324 + t325;
-        let t327: S = t9 + t326;
-        let t328: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t315;
-        let t329: S = t317 * t328;
-        let t330: S = t6 + t329;
-        let t331: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t313;
-        let t332: S = t330 - t331;
-        let t333: S = t332 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t334: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t313;
-        let t335: S = t317 * t334;
-        let t336: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t315;
-        let t337: S = t335 - t336;
-        let t338: S = t337 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t339: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964) * t313;
-        let t340: S = t315 * t339;
-        let t341: S = t7 + t340;
-        let t342: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t317;
-        let t343: S = t341 - t342;
-        let t344: S = t343 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t345: S = t245 + t284;
-        let t346: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t345;
-        let t347: S = t206 + t346;
-        let t348: S = t323 + t347;
-        let t349: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t348;
-        let t350: S = t170 + t349;
-        let t351: S = t249 + t288;
-        let t352: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t351;
-        let t353: S = t210 + t352;
-        let t354: S = t327 + t353;
-        let t355: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t354;
-        let t356: S = t176 + t355;
-        let t357: S = t239 + t278;
-        let t358: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t357;
-        let t359: S = t200 + t358;
-        let t360: S = t317 + t359;
-        let t361: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t360;
-        let t362: S = t182 + t361;
-        let t363: S = t255 + t294;
-        let t364: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t363;
-        let t365: S = t216 + t364;
-        let t366: S = t333 + t365;
-        let t367: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t366;
-        let t368: S = t188 + t367;
-        let t369: S = t260 + t299;
-        let t370: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t369;
-        let t371: S = t221 + t370;
-        let t372: S = t338 + t371;
-        let t373: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t372;
-        let t374: S = t194 + t373;
-        let t375: S = t266 + t305;
-        let t376: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t375;
-        let t377: S = t227 + t376;
-        let t378: S = t344 + t377;
-        let t379: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t378;
-        let t380: S = t200 + t379;
+        let t328: S = S::constant(33.8) * t315;
+        let t334: S = S::constant(-25.8) * t313;
+        let t339: S = S::constant(-7.9999999999999964) * t313;
+        let t350: S = x[0]
+            + (t8 + (t138 - t134 * t139)
+                + (t8 + (t11 - t4 * t12)
+                    + S::constant(2.0)
+                        * (t8 + (t59 - t55 * t60) + (t8 + (t98 - t94 * t99)))))
+                * S::constant(0.016666666666666666)
+            + S::constant(0.016666666666666666)
+                * (t8 + (t319 - t315 * t320)
+                    + (t8 + (t202 - t194 * t203)
+                        + S::constant(2.0)
+                            * (t8 + (t241 - t237 * t242)
+                                + (t8 + (t280 - t276 * t281)))));
+        let t356: S = x[1]
+            + S::constant(0.016666666666666666)
+                * (t9 + (t132 * t139 + t144)
+                    + (t9 + (t3 * t12 + t17)
+                        + S::constant(2.0)
+                            * (t9 + (t53 * t60 + t65) + (t9 + (t92 * t99 + t104)))))
+            + S::constant(0.016666666666666666)
+                * (t9 + (t313 * t320 + t325)
+                    + (t9 + (t188 * t203 + t208)
+                        + S::constant(2.0)
+                            * (t9 + (t235 * t242 + t247)
+                                + (t9 + (t274 * t281 + t286)))));
+        let t362: S = t182
+            + S::constant(0.016666666666666666)
+                * (t317 + (t200 + S::constant(2.0) * (t239 + t278)));
+        let t368: S = t188
+            + S::constant(0.016666666666666666)
+                * ((t6 + t317 * t328 - S::constant(2.0) * t313) / S::constant(25.8)
+                    + (t216 + S::constant(2.0) * (t255 + t294)));
+        let t374: S = t194
+            + S::constant(0.016666666666666666)
+                * ((t317 * t334 - S::constant(7.0) * t315) / S::constant(33.8)
+                    + (t221 + S::constant(2.0) * (t260 + t299)));
+        let t380: S = t200
+            + S::constant(0.016666666666666666)
+                * ((t7 + t315 * t339 - S::constant(1.9) * t317) / S::constant(2.76)
+                    + (t227 + S::constant(2.0) * (t266 + t305)));
         let t383: S = -t12;
-        let t384: S = t3 * t383;
-        let t385: S = t384 - t17;
-        let t386: S = t4 * t383;
-        let t387: S = t11 + t386;
         let t390: S = -t60;
-        let t391: S = t53 * t390;
-        let t392: S = t391 - t65;
-        let t393: S = t55 * t390;
-        let t394: S = t59 + t393;
         let t397: S = -t99;
-        let t398: S = t92 * t397;
-        let t399: S = t398 - t104;
-        let t400: S = t94 * t397;
-        let t401: S = t98 + t400;
         let t404: S = -t139;
-        let t405: S = t132 * t404;
-        let t406: S = t405 - t144;
-        let t407: S = t134 * t404;
-        let t408: S = t138 + t407;
-        let t409: S = t392 + t399;
-        let t410: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t409;
-        let t411: S = t385 + t410;
-        let t412: S = t406 + t411;
-        let t413: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t412;
-        let t414: S = t394 + t401;
-        let t415: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t414;
-        let t416: S = t387 + t415;
-        let t417: S = t408 + t416;
-        let t418: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t417;
         let t419: S = -t203;
-        let t420: S = t188 * t419;
-        let t421: S = t420 - t208;
-        let t422: S = t194 * t419;
-        let t423: S = t202 + t422;
         let t428: S = -t242;
-        let t429: S = t235 * t428;
-        let t430: S = t429 - t247;
-        let t431: S = t237 * t428;
-        let t432: S = t241 + t431;
         let t437: S = -t281;
-        let t438: S = t274 * t437;
-        let t439: S = t438 - t286;
-        let t440: S = t276 * t437;
-        let t441: S = t280 + t440;
         let t446: S = -t320;
-        let t447: S = t313 * t446;
-        let t448: S = t447 - t325;
-        let t449: S = t315 * t446;
-        let t450: S = t319 + t449;
-        let t451: S = t430 + t439;
-        let t452: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t451;
-        let t453: S = t421 + t452;
-        let t454: S = t448 + t453;
-        let t455: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t454;
-        let t456: S = t413 + t455;
-        let t457: S = t432 + t441;
-        let t458: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t457;
-        let t459: S = t423 + t458;
-        let t460: S = t450 + t459;
-        let t461: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t460;
-        let t462: S = t418 + t461;
-        let t465: S = t5 * <S as ::mpc_runtime::Scalar>::constant(-25.8);
-        let t466: S = t465 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t467: S = t4 * <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964);
-        let t468: S = t467 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t473: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t466;
-        let t474: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t468;
-        let t475: S = t58 * <S as ::mpc_runtime::Scalar>::constant(0.9961240310077519);
-        let t476: S = t60 * t473;
-        let t477: S = t475 - t476;
-        let t478: S = t60 * <S as ::mpc_runtime::Scalar>::constant(0.9961240310077519);
-        let t479: S = t58 * t473;
-        let t480: S = t478 + t479;
-        let t482: S = t466 * <S as ::mpc_runtime::Scalar>::constant(1.69);
-        let t483: S = t68 * t474;
-        let t484: S = t57 * t482;
-        let t485: S = t483 + t484;
-        let t487: S = t485 - <S as ::mpc_runtime::Scalar>::constant(1.9922480620155039);
-        let t488: S = t487 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t490: S = t74 * t474;
-        let t491: S = t57 * <S as ::mpc_runtime::Scalar>::constant(-25.7);
-        let t492: S = t490 + t491;
-        let t494: S = t466 * <S as ::mpc_runtime::Scalar>::constant(0.35000000000000003);
-        let t495: S = t492 - t494;
-        let t496: S = t495 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t498: S = t79 * t473;
-        let t499: S = t55 * <S as ::mpc_runtime::Scalar>::constant(-7.968992248062012);
-        let t500: S = t498 + t499;
-        let t502: S = t468 * <S as ::mpc_runtime::Scalar>::constant(0.095);
-        let t503: S = t500 - t502;
-        let t504: S = t503 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t508: S = t468
-            * <S as ::mpc_runtime::Scalar>::constant(0.0025000000000000005);
-        let t509: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t488;
-        let t510: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t509;
-        let t511: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t496;
-        let t512: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t504;
+        let t456: S = S::constant(0.016666666666666666)
+            * (t132 * t404 - t144
+                + (t3 * t383 - t17
+                    + S::constant(2.0) * (t53 * t390 - t65 + (t92 * t397 - t104))))
+            + S::constant(0.016666666666666666)
+                * (t313 * t446 - t325
+                    + (t188 * t419 - t208
+                        + S::constant(2.0)
+                            * (t235 * t428 - t247 + (t274 * t437 - t286))));
+        let t462: S = S::constant(0.016666666666666666)
+            * (t138 + t134 * t404
+                + (t11 + t4 * t383
+                    + S::constant(2.0) * (t59 + t55 * t390 + (t98 + t94 * t397))))
+            + S::constant(0.016666666666666666)
+                * (t319 + t315 * t446
+                    + (t202 + t194 * t419
+                        + S::constant(2.0)
+                            * (t241 + t237 * t428 + (t280 + t276 * t437))));
+        let t466: S = t5 * S::constant(-25.8) / S::constant(33.8);
+        let t468: S = t4 * S::constant(-7.9999999999999964) / S::constant(2.76);
+        let t473: S = S::constant(0.05) * t466;
+        let t474: S = S::constant(0.05) * t468;
+        let t488: S = (t68 * t474 + t57 * (t466 * S::constant(1.69))
+            - S::constant(1.9922480620155039)) / S::constant(25.8);
+        let t496: S = (t74 * t474 + t57 * S::constant(-25.7)
+            - t466 * S::constant(0.35000000000000003)) / S::constant(33.8);
+        let t504: S = (t79 * t473 + t55 * S::constant(-7.968992248062012)
+            - t468 * S::constant(0.095)) / S::constant(2.76);
+        let t508: S = t468 * S::constant(0.0025000000000000005);
+        let t510: S = S::constant(1.0) + S::constant(0.05) * t488;
+        let t511: S = S::constant(0.05) * t496;
+        let t512: S = S::constant(0.05) * t504;
         let t513: S = t397 * t508;
-        let t514: S = t97 * t510;
-        let t515: S = t92 * t513;
-        let t516: S = t514 + t515;
         let t517: S = t97 * t508;
-        let t518: S = t99 * t511;
-        let t519: S = t94 * t517;
-        let t520: S = t518 + t519;
-        let t521: S = t516 - t520;
-        let t522: S = t99 * t510;
-        let t523: S = t92 * t517;
-        let t524: S = t522 + t523;
-        let t525: S = t97 * t511;
-        let t526: S = t94 * t513;
-        let t527: S = t525 + t526;
-        let t528: S = t524 + t527;
-        let t529: S = <S as ::mpc_runtime::Scalar>::constant(1.69) * t496;
-        let t530: S = t107 * t512;
-        let t531: S = t96 * t529;
-        let t532: S = t530 + t531;
-        let t533: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t510;
-        let t534: S = t532 - t533;
-        let t535: S = t534 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t536: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t510;
-        let t537: S = t113 * t512;
-        let t538: S = t96 * t536;
-        let t539: S = t537 + t538;
-        let t540: S = <S as ::mpc_runtime::Scalar>::constant(0.35000000000000003) * t496;
-        let t541: S = t539 - t540;
-        let t542: S = t541 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t543: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964) * t510;
-        let t544: S = t118 * t511;
-        let t545: S = t94 * t543;
-        let t546: S = t544 + t545;
-        let t547: S = <S as ::mpc_runtime::Scalar>::constant(0.095) * t504;
-        let t548: S = t546 - t547;
-        let t549: S = t548 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t553: S = t504
-            * <S as ::mpc_runtime::Scalar>::constant(0.005000000000000001);
-        let t554: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t535;
-        let t555: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t554;
-        let t556: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t542;
-        let t557: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t549;
+        let t535: S = (t107 * t512 + t96 * (S::constant(1.69) * t496)
+            - S::constant(2.0) * t510) / S::constant(25.8);
+        let t542: S = (t113 * t512 + t96 * (S::constant(-25.8) * t510)
+            - S::constant(0.35000000000000003) * t496) / S::constant(33.8);
+        let t549: S = (t118 * t511 + t94 * (S::constant(-7.9999999999999964) * t510)
+            - S::constant(0.095) * t504) / S::constant(2.76);
+        let t553: S = t504 * S::constant(0.005000000000000001);
+        let t555: S = S::constant(1.0) + S::constant(0.1) * t535;
+        let t556: S = S::constant(0.1) * t542;
+        let t557: S = S::constant(0.1) * t549;
         let t558: S = t404 * t553;
-        let t559: S = t137 * t555;
-        let t560: S = t132 * t558;
-        let t561: S = t559 + t560;
         let t562: S = t137 * t553;
-        let t563: S = t139 * t556;
-        let t564: S = t134 * t562;
-        let t565: S = t563 + t564;
-        let t566: S = t561 - t565;
-        let t567: S = t139 * t555;
-        let t568: S = t132 * t562;
-        let t569: S = t567 + t568;
-        let t570: S = t137 * t556;
-        let t571: S = t134 * t558;
-        let t572: S = t570 + t571;
-        let t573: S = t569 + t572;
-        let t575: S = t542 * <S as ::mpc_runtime::Scalar>::constant(3.38);
-        let t576: S = t147 * t557;
-        let t577: S = t136 * t575;
-        let t578: S = t576 + t577;
-        let t579: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t555;
-        let t580: S = t578 - t579;
-        let t581: S = t580 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t582: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t555;
-        let t583: S = t153 * t557;
-        let t584: S = t136 * t582;
-        let t585: S = t583 + t584;
-        let t587: S = t542 * <S as ::mpc_runtime::Scalar>::constant(0.7000000000000001);
-        let t588: S = t585 - t587;
-        let t589: S = t588 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t590: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964) * t555;
-        let t591: S = t158 * t556;
-        let t592: S = t134 * t590;
-        let t593: S = t591 + t592;
-        let t595: S = t549 * <S as ::mpc_runtime::Scalar>::constant(0.19);
-        let t596: S = t593 - t595;
-        let t597: S = t596 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t598: S = t477 + t521;
-        let t599: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t598;
-        let t600: S = t10 + t599;
-        let t601: S = t566 + t600;
-        let t602: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t601;
-        let t603: S = t480 + t528;
-        let t604: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t603;
-        let t605: S = t12 + t604;
-        let t606: S = t573 + t605;
-        let t607: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t606;
-        let t608: S = t474 + t512;
-        let t609: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t608;
-        let t610: S = t557 + t609;
-        let t611: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t610;
-        let t612: S = t488 + t535;
-        let t613: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t612;
-        let t614: S = <S as ::mpc_runtime::Scalar>::constant(-0.07751937984496124)
-            + t613;
-        let t615: S = t581 + t614;
-        let t616: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t615;
-        let t617: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t616;
-        let t618: S = t496 + t542;
-        let t619: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t618;
-        let t620: S = t466 + t619;
-        let t621: S = t589 + t620;
-        let t622: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t621;
-        let t623: S = t504 + t549;
-        let t624: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t623;
-        let t625: S = t468 + t624;
-        let t626: S = t597 + t625;
-        let t627: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t626;
+        let t611: S = S::constant(0.016666666666666666)
+            * (t557 + S::constant(2.0) * (t474 + t512));
+        let t617: S = S::constant(1.0)
+            + S::constant(0.016666666666666666)
+                * ((t147 * t557 + t136 * (t542 * S::constant(3.38))
+                    - S::constant(2.0) * t555) / S::constant(25.8)
+                    + (S::constant(-0.07751937984496124)
+                        + S::constant(2.0) * (t488 + t535)));
+        let t621: S = (t153 * t557 + t136 * (S::constant(-25.8) * t555)
+            - t542 * S::constant(0.7000000000000001)) / S::constant(33.8)
+            + (t466 + S::constant(2.0) * (t496 + t542));
+        let t622: S = S::constant(0.016666666666666666) * t621;
+        let t626: S = (t158 * t556 + t134 * (S::constant(-7.9999999999999964) * t555)
+            - t549 * S::constant(0.19)) / S::constant(2.76)
+            + (t468 + S::constant(2.0) * (t504 + t549));
+        let t627: S = S::constant(0.016666666666666666) * t626;
         let t628: S = t419 * t611;
-        let t629: S = t201 * t617;
-        let t630: S = t188 * t628;
-        let t631: S = t629 + t630;
         let t632: S = t201 * t611;
-        let t633: S = t203 * t622;
-        let t634: S = t194 * t632;
-        let t635: S = t633 + t634;
-        let t636: S = t631 - t635;
-        let t637: S = t203 * t617;
-        let t638: S = t188 * t632;
-        let t639: S = t637 + t638;
-        let t640: S = t201 * t622;
-        let t641: S = t194 * t628;
-        let t642: S = t640 + t641;
-        let t643: S = t639 + t642;
-        let t645: S = t621 * <S as ::mpc_runtime::Scalar>::constant(0.5633333333333332);
-        let t646: S = t211 * t627;
-        let t647: S = t200 * t645;
-        let t648: S = t646 + t647;
-        let t649: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t617;
-        let t650: S = t648 - t649;
-        let t651: S = t650 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t652: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t617;
-        let t653: S = t217 * t627;
-        let t654: S = t200 * t652;
-        let t655: S = t653 + t654;
-        let t657: S = t621 * <S as ::mpc_runtime::Scalar>::constant(0.11666666666666667);
-        let t658: S = t655 - t657;
-        let t659: S = t658 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t660: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964) * t617;
-        let t661: S = t222 * t622;
-        let t662: S = t194 * t660;
-        let t663: S = t661 + t662;
-        let t665: S = t626 * <S as ::mpc_runtime::Scalar>::constant(0.03166666666666666);
-        let t666: S = t663 - t665;
-        let t667: S = t666 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t673: S = t626
-            * <S as ::mpc_runtime::Scalar>::constant(0.0008333333333333334);
-        let t674: S = t611 + t673;
-        let t675: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t651;
-        let t676: S = t617 + t675;
-        let t677: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t659;
-        let t678: S = t622 + t677;
-        let t679: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t667;
-        let t680: S = t627 + t679;
+        let t651: S = (t211 * t627 + t200 * (t621 * S::constant(0.5633333333333332))
+            - S::constant(2.0) * t617) / S::constant(25.8);
+        let t659: S = (t217 * t627 + t200 * (S::constant(-25.8) * t617)
+            - t621 * S::constant(0.11666666666666667)) / S::constant(33.8);
+        let t667: S = (t222 * t622 + t194 * (S::constant(-7.9999999999999964) * t617)
+            - t626 * S::constant(0.03166666666666666)) / S::constant(2.76);
+        let t674: S = t611 + t626 * S::constant(0.0008333333333333334);
+        let t676: S = t617 + S::constant(0.05) * t651;
+        let t678: S = t622 + S::constant(0.05) * t659;
+        let t680: S = t627 + S::constant(0.05) * t667;
         let t681: S = t428 * t674;
-        let t682: S = t240 * t676;
-        let t683: S = t235 * t681;
-        let t684: S = t682 + t683;
         let t685: S = t240 * t674;
-        let t686: S = t242 * t678;
-        let t687: S = t237 * t685;
-        let t688: S = t686 + t687;
-        let t689: S = t684 - t688;
-        let t690: S = t242 * t676;
-        let t691: S = t235 * t685;
-        let t692: S = t690 + t691;
-        let t693: S = t240 * t678;
-        let t694: S = t237 * t681;
-        let t695: S = t693 + t694;
-        let t696: S = t692 + t695;
-        let t697: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t678;
-        let t698: S = t250 * t680;
-        let t699: S = t239 * t697;
-        let t700: S = t698 + t699;
-        let t701: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t676;
-        let t702: S = t700 - t701;
-        let t703: S = t702 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t704: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t676;
-        let t705: S = t256 * t680;
-        let t706: S = t239 * t704;
-        let t707: S = t705 + t706;
-        let t708: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t678;
-        let t709: S = t707 - t708;
-        let t710: S = t709 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t711: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964) * t676;
-        let t712: S = t261 * t678;
-        let t713: S = t237 * t711;
-        let t714: S = t712 + t713;
-        let t715: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t680;
-        let t716: S = t714 - t715;
-        let t717: S = t716 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t722: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t680;
-        let t723: S = t611 + t722;
-        let t724: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t703;
-        let t725: S = t617 + t724;
-        let t726: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t710;
-        let t727: S = t622 + t726;
-        let t728: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t717;
-        let t729: S = t627 + t728;
+        let t703: S = (t250 * t680 + t239 * (S::constant(33.8) * t678)
+            - S::constant(2.0) * t676) / S::constant(25.8);
+        let t710: S = (t256 * t680 + t239 * (S::constant(-25.8) * t676)
+            - S::constant(7.0) * t678) / S::constant(33.8);
+        let t717: S = (t261 * t678 + t237 * (S::constant(-7.9999999999999964) * t676)
+            - S::constant(1.9) * t680) / S::constant(2.76);
+        let t723: S = t611 + S::constant(0.05) * t680;
+        let t725: S = t617 + S::constant(0.05) * t703;
+        let t727: S = t622 + S::constant(0.05) * t710;
+        let t729: S = t627 + S::constant(0.05) * t717;
         let t730: S = t437 * t723;
-        let t731: S = t279 * t725;
-        let t732: S = t274 * t730;
-        let t733: S = t731 + t732;
         let t734: S = t279 * t723;
-        let t735: S = t281 * t727;
-        let t736: S = t276 * t734;
-        let t737: S = t735 + t736;
-        let t738: S = t733 - t737;
-        let t739: S = t281 * t725;
-        let t740: S = t274 * t734;
-        let t741: S = t739 + t740;
-        let t742: S = t279 * t727;
-        let t743: S = t276 * t730;
-        let t744: S = t742 + t743;
-        let t745: S = t741 + t744;
-        let t746: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t727;
-        let t747: S = t289 * t729;
-        let t748: S = t278 * t746;
-        let t749: S = t747 + t748;
-        let t750: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t725;
-        let t751: S = t749 - t750;
-        let t752: S = t751 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t753: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t725;
-        let t754: S = t295 * t729;
-        let t755: S = t278 * t753;
-        let t756: S = t754 + t755;
-        let t757: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t727;
-        let t758: S = t756 - t757;
-        let t759: S = t758 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t760: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964) * t725;
-        let t761: S = t300 * t727;
-        let t762: S = t276 * t760;
-        let t763: S = t761 + t762;
-        let t764: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t729;
-        let t765: S = t763 - t764;
-        let t766: S = t765 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t771: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t729;
-        let t772: S = t611 + t771;
-        let t773: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t752;
-        let t774: S = t617 + t773;
-        let t775: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t759;
-        let t776: S = t622 + t775;
-        let t777: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t766;
-        let t778: S = t627 + t777;
+        let t752: S = (t289 * t729 + t278 * (S::constant(33.8) * t727)
+            - S::constant(2.0) * t725) / S::constant(25.8);
+        let t759: S = (t295 * t729 + t278 * (S::constant(-25.8) * t725)
+            - S::constant(7.0) * t727) / S::constant(33.8);
+        let t766: S = (t300 * t727 + t276 * (S::constant(-7.9999999999999964) * t725)
+            - S::constant(1.9) * t729) / S::constant(2.76);
+        let t772: S = t611 + S::constant(0.1) * t729;
+        let t774: S = t617 + S::constant(0.1) * t752;
+        let t776: S = t622 + S::constant(0.1) * t759;
+        let t778: S = t627 + S::constant(0.1) * t766;
         let t779: S = t446 * t772;
-        let t780: S = t318 * t774;
-        let t781: S = t313 * t779;
-        let t782: S = t780 + t781;
         let t783: S = t318 * t772;
-        let t784: S = t320 * t776;
-        let t785: S = t315 * t783;
-        let t786: S = t784 + t785;
-        let t787: S = t782 - t786;
-        let t788: S = t320 * t774;
-        let t789: S = t313 * t783;
-        let t790: S = t788 + t789;
-        let t791: S = t318 * t776;
-        let t792: S = t315 * t779;
-        let t793: S = t791 + t792;
-        let t794: S = t790 + t793;
-        let t795: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t776;
-        let t796: S = t328 * t778;
-        let t797: S = t317 * t795;
-        let t798: S = t796 + t797;
-        let t799: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t774;
-        let t800: S = t798 - t799;
-        let t801: S = t800 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t802: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t774;
-        let t803: S = t334 * t778;
-        let t804: S = t317 * t802;
-        let t805: S = t803 + t804;
-        let t806: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t776;
-        let t807: S = t805 - t806;
-        let t808: S = t807 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t809: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964) * t774;
-        let t810: S = t339 * t776;
-        let t811: S = t315 * t809;
-        let t812: S = t810 + t811;
-        let t813: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t778;
-        let t814: S = t812 - t813;
-        let t815: S = t814 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t816: S = t689 + t738;
-        let t817: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t816;
-        let t818: S = t636 + t817;
-        let t819: S = t787 + t818;
-        let t820: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t819;
-        let t821: S = t602 + t820;
-        let t822: S = t696 + t745;
-        let t823: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t822;
-        let t824: S = t643 + t823;
-        let t825: S = t794 + t824;
-        let t826: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t825;
-        let t827: S = t607 + t826;
-        let t828: S = t680 + t729;
-        let t829: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t828;
-        let t830: S = t627 + t829;
-        let t831: S = t778 + t830;
-        let t832: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t831;
-        let t833: S = t611 + t832;
-        let t834: S = t703 + t752;
-        let t835: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t834;
-        let t836: S = t651 + t835;
-        let t837: S = t801 + t836;
-        let t838: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t837;
-        let t839: S = t617 + t838;
-        let t840: S = t710 + t759;
-        let t841: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t840;
-        let t842: S = t659 + t841;
-        let t843: S = t808 + t842;
-        let t844: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t843;
-        let t845: S = t622 + t844;
-        let t846: S = t717 + t766;
-        let t847: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t846;
-        let t848: S = t667 + t847;
-        let t849: S = t815 + t848;
-        let t850: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t849;
-        let t851: S = t627 + t850;
-        let t852: S = t5 * <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t853: S = t852 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t856: S = t37 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t858: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t853;
-        let t861: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t856;
-        let t862: S = t58 * t858;
-        let t863: S = t60 * <S as ::mpc_runtime::Scalar>::constant(0.9896449704142012);
-        let t864: S = t862 - t863;
-        let t865: S = t60 * t858;
-        let t866: S = t58 * <S as ::mpc_runtime::Scalar>::constant(0.9896449704142012);
-        let t867: S = t865 + t866;
-        let t869: S = t68 * t861;
-        let t870: S = t57 * <S as ::mpc_runtime::Scalar>::constant(33.449999999999996);
-        let t871: S = t869 + t870;
-        let t872: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t853;
-        let t873: S = t871 - t872;
-        let t874: S = t873 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t876: S = t853 * <S as ::mpc_runtime::Scalar>::constant(-1.29);
-        let t877: S = t74 * t861;
-        let t878: S = t57 * t876;
-        let t879: S = t877 + t878;
-        let t881: S = t879 - <S as ::mpc_runtime::Scalar>::constant(6.927514792899409);
-        let t882: S = t881 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t884: S = t853
-            * <S as ::mpc_runtime::Scalar>::constant(-0.39999999999999986);
-        let t886: S = t53 * <S as ::mpc_runtime::Scalar>::constant(-7.917159763313606);
-        let t887: S = t55 * t884;
-        let t888: S = t886 + t887;
-        let t889: S = <S as ::mpc_runtime::Scalar>::constant(0.095) * t856;
-        let t890: S = t888 - t889;
-        let t891: S = t890 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t894: S = <S as ::mpc_runtime::Scalar>::constant(0.0025000000000000005)
-            * t856;
-        let t895: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t874;
-        let t896: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t882;
-        let t897: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t896;
-        let t898: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t891;
+        let t821: S = S::constant(0.016666666666666666)
+            * (t137 * t555 + t132 * t558 - (t139 * t556 + t134 * t562)
+                + (t10
+                    + S::constant(2.0)
+                        * (t58 * S::constant(0.9961240310077519) - t60 * t473
+                            + (t97 * t510 + t92 * t513 - (t99 * t511 + t94 * t517)))))
+            + S::constant(0.016666666666666666)
+                * (t318 * t774 + t313 * t779 - (t320 * t776 + t315 * t783)
+                    + (t201 * t617 + t188 * t628 - (t203 * t622 + t194 * t632)
+                        + S::constant(2.0)
+                            * (t240 * t676 + t235 * t681 - (t242 * t678 + t237 * t685)
+                                + (t279 * t725 + t274 * t730
+                                    - (t281 * t727 + t276 * t734)))));
+        let t827: S = S::constant(0.016666666666666666)
+            * (t139 * t555 + t132 * t562 + (t137 * t556 + t134 * t558)
+                + (t12
+                    + S::constant(2.0)
+                        * (t60 * S::constant(0.9961240310077519) + t58 * t473
+                            + (t99 * t510 + t92 * t517 + (t97 * t511 + t94 * t513)))))
+            + S::constant(0.016666666666666666)
+                * (t320 * t774 + t313 * t783 + (t318 * t776 + t315 * t779)
+                    + (t203 * t617 + t188 * t632 + (t201 * t622 + t194 * t628)
+                        + S::constant(2.0)
+                            * (t242 * t676 + t235 * t685 + (t240 * t678 + t237 * t681)
+                                + (t281 * t725 + t274 * t734
+                                    + (t279 * t727 + t276 * t730)))));
+        let t833: S = t611
+            + S::constant(0.016666666666666666)
+                * (t778 + (t627 + S::constant(2.0) * (t680 + t729)));
+        let t839: S = t617
+            + S::constant(0.016666666666666666)
+                * ((t328 * t778 + t317 * (S::constant(33.8) * t776)
+                    - S::constant(2.0) * t774) / S::constant(25.8)
+                    + (t651 + S::constant(2.0) * (t703 + t752)));
+        let t845: S = t622
+            + S::constant(0.016666666666666666)
+                * ((t334 * t778 + t317 * (S::constant(-25.8) * t774)
+                    - S::constant(7.0) * t776) / S::constant(33.8)
+                    + (t659 + S::constant(2.0) * (t710 + t759)));
+        let t851: S = t627
+            + S::constant(0.016666666666666666)
+                * ((t339 * t776 + t315 * (S::constant(-7.9999999999999964) * t774)
+                    - S::constant(1.9) * t778) / S::constant(2.76)
+                    + (t667 + S::constant(2.0) * (t717 + t766)));
+        let t853: S = t5 * S::constant(33.8) / S::constant(25.8);
+        let t856: S = t37 / S::constant(2.76);
+        let t858: S = S::constant(0.05) * t853;
+        let t861: S = S::constant(0.05) * t856;
+        let t874: S = (t68 * t861 + t57 * S::constant(33.449999999999996)
+            - S::constant(0.1) * t853) / S::constant(25.8);
+        let t882: S = (t74 * t861 + t57 * (t853 * S::constant(-1.29))
+            - S::constant(6.927514792899409)) / S::constant(33.8);
+        let t891: S = (t53 * S::constant(-7.917159763313606)
+            + t55 * (t853 * S::constant(-0.39999999999999986))
+            - S::constant(0.095) * t856) / S::constant(2.76);
+        let t894: S = S::constant(0.0025000000000000005) * t856;
+        let t895: S = S::constant(0.05) * t874;
+        let t897: S = S::constant(1.0) + S::constant(0.05) * t882;
+        let t898: S = S::constant(0.05) * t891;
         let t899: S = t397 * t894;
-        let t900: S = t97 * t895;
-        let t901: S = t92 * t899;
-        let t902: S = t900 + t901;
         let t903: S = t97 * t894;
-        let t904: S = t99 * t897;
-        let t905: S = t94 * t903;
-        let t906: S = t904 + t905;
-        let t907: S = t902 - t906;
-        let t908: S = t99 * t895;
-        let t909: S = t92 * t903;
-        let t910: S = t908 + t909;
-        let t911: S = t97 * t897;
-        let t912: S = t94 * t899;
-        let t913: S = t911 + t912;
-        let t914: S = t910 + t913;
-        let t915: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t897;
-        let t916: S = t107 * t898;
-        let t917: S = t96 * t915;
-        let t918: S = t916 + t917;
-        let t919: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t874;
-        let t920: S = t918 - t919;
-        let t921: S = t920 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t922: S = t874 * <S as ::mpc_runtime::Scalar>::constant(-1.29);
-        let t923: S = t113 * t898;
-        let t924: S = t96 * t922;
-        let t925: S = t923 + t924;
-        let t926: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t897;
-        let t927: S = t925 - t926;
-        let t928: S = t927 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t929: S = t874
-            * <S as ::mpc_runtime::Scalar>::constant(-0.39999999999999986);
-        let t930: S = t118 * t897;
-        let t931: S = t94 * t929;
-        let t932: S = t930 + t931;
-        let t933: S = <S as ::mpc_runtime::Scalar>::constant(0.095) * t891;
-        let t934: S = t932 - t933;
-        let t935: S = t934 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t938: S = <S as ::mpc_runtime::Scalar>::constant(0.005000000000000001)
-            * t891;
-        let t939: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t921;
-        let t940: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t928;
-        let t941: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t940;
-        let t942: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t935;
+        let t921: S = (t107 * t898 + t96 * (S::constant(33.8) * t897)
+            - S::constant(0.1) * t874) / S::constant(25.8);
+        let t928: S = (t113 * t898 + t96 * (t874 * S::constant(-1.29))
+            - S::constant(7.0) * t897) / S::constant(33.8);
+        let t935: S = (t118 * t897 + t94 * (t874 * S::constant(-0.39999999999999986))
+            - S::constant(0.095) * t891) / S::constant(2.76);
+        let t938: S = S::constant(0.005000000000000001) * t891;
+        let t939: S = S::constant(0.1) * t921;
+        let t941: S = S::constant(1.0) + S::constant(0.1) * t928;
+        let t942: S = S::constant(0.1) * t935;
         let t943: S = t404 * t938;
-        let t944: S = t137 * t939;
-        let t945: S = t132 * t943;
-        let t946: S = t944 + t945;
         let t947: S = t137 * t938;
-        let t948: S = t139 * t941;
-        let t949: S = t134 * t947;
-        let t950: S = t948 + t949;
-        let t951: S = t946 - t950;
-        let t952: S = t139 * t939;
-        let t953: S = t132 * t947;
-        let t954: S = t952 + t953;
-        let t955: S = t137 * t941;
-        let t956: S = t134 * t943;
-        let t957: S = t955 + t956;
-        let t958: S = t954 + t957;
-        let t959: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t941;
-        let t960: S = t147 * t942;
-        let t961: S = t136 * t959;
-        let t962: S = t960 + t961;
-        let t964: S = t921 * <S as ::mpc_runtime::Scalar>::constant(0.2);
-        let t965: S = t962 - t964;
-        let t966: S = t965 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t968: S = t921 * <S as ::mpc_runtime::Scalar>::constant(-2.58);
-        let t969: S = t153 * t942;
-        let t970: S = t136 * t968;
-        let t971: S = t969 + t970;
-        let t972: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t941;
-        let t973: S = t971 - t972;
-        let t974: S = t973 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t976: S = t921 * <S as ::mpc_runtime::Scalar>::constant(-0.7999999999999997);
-        let t977: S = t158 * t941;
-        let t978: S = t134 * t976;
-        let t979: S = t977 + t978;
-        let t980: S = <S as ::mpc_runtime::Scalar>::constant(0.19) * t935;
-        let t981: S = t979 - t980;
-        let t982: S = t981 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t983: S = t864 + t907;
-        let t984: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t983;
-        let t985: S = t984 - t12;
-        let t986: S = t951 + t985;
-        let t987: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t986;
-        let t988: S = t867 + t914;
-        let t989: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t988;
-        let t990: S = t10 + t989;
-        let t991: S = t958 + t990;
-        let t992: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t991;
-        let t993: S = t861 + t898;
-        let t994: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t993;
-        let t995: S = t942 + t994;
-        let t996: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t995;
-        let t997: S = t874 + t921;
-        let t998: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t997;
-        let t999: S = t853 + t998;
-        let t1000: S = t966 + t999;
-        let t1001: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1000;
-        let t1002: S = t882 + t928;
-        let t1003: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1002;
-        let t1004: S = <S as ::mpc_runtime::Scalar>::constant(-0.20710059171597636)
-            + t1003;
-        let t1005: S = t974 + t1004;
-        let t1006: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1005;
-        let t1007: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t1006;
-        let t1008: S = t891 + t935;
-        let t1009: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1008;
-        let t1010: S = t856 + t1009;
-        let t1011: S = t982 + t1010;
-        let t1012: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1011;
+        let t996: S = S::constant(0.016666666666666666)
+            * (t942 + S::constant(2.0) * (t861 + t898));
+        let t1000: S = (t147 * t942 + t136 * (S::constant(33.8) * t941)
+            - t921 * S::constant(0.2)) / S::constant(25.8)
+            + (t853 + S::constant(2.0) * (t874 + t921));
+        let t1001: S = S::constant(0.016666666666666666) * t1000;
+        let t1007: S = S::constant(1.0)
+            + S::constant(0.016666666666666666)
+                * ((t153 * t942 + t136 * (t921 * S::constant(-2.58))
+                    - S::constant(7.0) * t941) / S::constant(33.8)
+                    + (S::constant(-0.20710059171597636)
+                        + S::constant(2.0) * (t882 + t928)));
+        let t1011: S = (t158 * t941 + t134 * (t921 * S::constant(-0.7999999999999997))
+            - S::constant(0.19) * t935) / S::constant(2.76)
+            + (t856 + S::constant(2.0) * (t891 + t935));
+        let t1012: S = S::constant(0.016666666666666666) * t1011;
         let t1013: S = t419 * t996;
-        let t1014: S = t201 * t1001;
-        let t1015: S = t188 * t1013;
-        let t1016: S = t1014 + t1015;
         let t1017: S = t201 * t996;
-        let t1018: S = t203 * t1007;
-        let t1019: S = t194 * t1017;
-        let t1020: S = t1018 + t1019;
-        let t1021: S = t1016 - t1020;
-        let t1022: S = t203 * t1001;
-        let t1023: S = t188 * t1017;
-        let t1024: S = t1022 + t1023;
-        let t1025: S = t201 * t1007;
-        let t1026: S = t194 * t1013;
-        let t1027: S = t1025 + t1026;
-        let t1028: S = t1024 + t1027;
-        let t1029: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t1007;
-        let t1030: S = t211 * t1012;
-        let t1031: S = t200 * t1029;
-        let t1032: S = t1030 + t1031;
-        let t1034: S = t1000
-            * <S as ::mpc_runtime::Scalar>::constant(0.03333333333333333);
-        let t1035: S = t1032 - t1034;
-        let t1036: S = t1035 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t1038: S = t1000 * <S as ::mpc_runtime::Scalar>::constant(-0.43);
-        let t1039: S = t217 * t1012;
-        let t1040: S = t200 * t1038;
-        let t1041: S = t1039 + t1040;
-        let t1042: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t1007;
-        let t1043: S = t1041 - t1042;
-        let t1044: S = t1043 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t1046: S = t1000
-            * <S as ::mpc_runtime::Scalar>::constant(-0.13333333333333328);
-        let t1047: S = t222 * t1007;
-        let t1048: S = t194 * t1046;
-        let t1049: S = t1047 + t1048;
-        let t1050: S = <S as ::mpc_runtime::Scalar>::constant(0.03166666666666666)
-            * t1011;
-        let t1051: S = t1049 - t1050;
-        let t1052: S = t1051 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t1057: S = <S as ::mpc_runtime::Scalar>::constant(0.0008333333333333334)
-            * t1011;
-        let t1058: S = t996 + t1057;
-        let t1059: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1036;
-        let t1060: S = t1001 + t1059;
-        let t1061: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1044;
-        let t1062: S = t1007 + t1061;
-        let t1063: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1052;
-        let t1064: S = t1012 + t1063;
+        let t1036: S = (t211 * t1012 + t200 * (S::constant(33.8) * t1007)
+            - t1000 * S::constant(0.03333333333333333)) / S::constant(25.8);
+        let t1044: S = (t217 * t1012 + t200 * (t1000 * S::constant(-0.43))
+            - S::constant(7.0) * t1007) / S::constant(33.8);
+        let t1052: S = (t222 * t1007 + t194 * (t1000 * S::constant(-0.13333333333333328))
+            - S::constant(0.03166666666666666) * t1011) / S::constant(2.76);
+        let t1058: S = t996 + S::constant(0.0008333333333333334) * t1011;
+        let t1060: S = t1001 + S::constant(0.05) * t1036;
+        let t1062: S = t1007 + S::constant(0.05) * t1044;
+        let t1064: S = t1012 + S::constant(0.05) * t1052;
         let t1065: S = t428 * t1058;
-        let t1066: S = t240 * t1060;
-        let t1067: S = t235 * t1065;
-        let t1068: S = t1066 + t1067;
         let t1069: S = t240 * t1058;
-        let t1070: S = t242 * t1062;
-        let t1071: S = t237 * t1069;
-        let t1072: S = t1070 + t1071;
-        let t1073: S = t1068 - t1072;
-        let t1074: S = t242 * t1060;
-        let t1075: S = t235 * t1069;
-        let t1076: S = t1074 + t1075;
-        let t1077: S = t240 * t1062;
-        let t1078: S = t237 * t1065;
-        let t1079: S = t1077 + t1078;
-        let t1080: S = t1076 + t1079;
-        let t1081: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t1062;
-        let t1082: S = t250 * t1064;
-        let t1083: S = t239 * t1081;
-        let t1084: S = t1082 + t1083;
-        let t1085: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1060;
-        let t1086: S = t1084 - t1085;
-        let t1087: S = t1086 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t1088: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t1060;
-        let t1089: S = t256 * t1064;
-        let t1090: S = t239 * t1088;
-        let t1091: S = t1089 + t1090;
-        let t1092: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t1062;
-        let t1093: S = t1091 - t1092;
-        let t1094: S = t1093 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t1095: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964)
-            * t1060;
-        let t1096: S = t261 * t1062;
-        let t1097: S = t237 * t1095;
-        let t1098: S = t1096 + t1097;
-        let t1099: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t1064;
-        let t1100: S = t1098 - t1099;
-        let t1101: S = t1100 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t1106: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1064;
-        let t1107: S = t996 + t1106;
-        let t1108: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1087;
-        let t1109: S = t1001 + t1108;
-        let t1110: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1094;
-        let t1111: S = t1007 + t1110;
-        let t1112: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1101;
-        let t1113: S = t1012 + t1112;
+        let t1087: S = (t250 * t1064 + t239 * (S::constant(33.8) * t1062)
+            - S::constant(2.0) * t1060) / S::constant(25.8);
+        let t1094: S = (t256 * t1064 + t239 * (S::constant(-25.8) * t1060)
+            - S::constant(7.0) * t1062) / S::constant(33.8);
+        let t1101: S = (t261 * t1062 + t237 * (S::constant(-7.9999999999999964) * t1060)
+            - S::constant(1.9) * t1064) / S::constant(2.76);
+        let t1107: S = t996 + S::constant(0.05) * t1064;
+        let t1109: S = t1001 + S::constant(0.05) * t1087;
+        let t1111: S = t1007 + S::constant(0.05) * t1094;
+        let t1113: S = t1012 + S::constant(0.05) * t1101;
         let t1114: S = t437 * t1107;
-        let t1115: S = t279 * t1109;
-        let t1116: S = t274 * t1114;
-        let t1117: S = t1115 + t1116;
         let t1118: S = t279 * t1107;
-        let t1119: S = t281 * t1111;
-        let t1120: S = t276 * t1118;
-        let t1121: S = t1119 + t1120;
-        let t1122: S = t1117 - t1121;
-        let t1123: S = t281 * t1109;
-        let t1124: S = t274 * t1118;
-        let t1125: S = t1123 + t1124;
-        let t1126: S = t279 * t1111;
-        let t1127: S = t276 * t1114;
-        let t1128: S = t1126 + t1127;
-        let t1129: S = t1125 + t1128;
-        let t1130: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t1111;
-        let t1131: S = t289 * t1113;
-        let t1132: S = t278 * t1130;
-        let t1133: S = t1131 + t1132;
-        let t1134: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1109;
-        let t1135: S = t1133 - t1134;
-        let t1136: S = t1135 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t1137: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t1109;
-        let t1138: S = t295 * t1113;
-        let t1139: S = t278 * t1137;
-        let t1140: S = t1138 + t1139;
-        let t1141: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t1111;
-        let t1142: S = t1140 - t1141;
-        let t1143: S = t1142 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t1144: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964)
-            * t1109;
-        let t1145: S = t300 * t1111;
-        let t1146: S = t276 * t1144;
-        let t1147: S = t1145 + t1146;
-        let t1148: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t1113;
-        let t1149: S = t1147 - t1148;
-        let t1150: S = t1149 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t1155: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t1113;
-        let t1156: S = t996 + t1155;
-        let t1157: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t1136;
-        let t1158: S = t1001 + t1157;
-        let t1159: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t1143;
-        let t1160: S = t1007 + t1159;
-        let t1161: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t1150;
-        let t1162: S = t1012 + t1161;
+        let t1136: S = (t289 * t1113 + t278 * (S::constant(33.8) * t1111)
+            - S::constant(2.0) * t1109) / S::constant(25.8);
+        let t1143: S = (t295 * t1113 + t278 * (S::constant(-25.8) * t1109)
+            - S::constant(7.0) * t1111) / S::constant(33.8);
+        let t1150: S = (t300 * t1111 + t276 * (S::constant(-7.9999999999999964) * t1109)
+            - S::constant(1.9) * t1113) / S::constant(2.76);
+        let t1156: S = t996 + S::constant(0.1) * t1113;
+        let t1158: S = t1001 + S::constant(0.1) * t1136;
+        let t1160: S = t1007 + S::constant(0.1) * t1143;
+        let t1162: S = t1012 + S::constant(0.1) * t1150;
         let t1163: S = t446 * t1156;
-        let t1164: S = t318 * t1158;
-        let t1165: S = t313 * t1163;
-        let t1166: S = t1164 + t1165;
         let t1167: S = t318 * t1156;
-        let t1168: S = t320 * t1160;
-        let t1169: S = t315 * t1167;
-        let t1170: S = t1168 + t1169;
-        let t1171: S = t1166 - t1170;
-        let t1172: S = t320 * t1158;
-        let t1173: S = t313 * t1167;
-        let t1174: S = t1172 + t1173;
-        let t1175: S = t318 * t1160;
-        let t1176: S = t315 * t1163;
-        let t1177: S = t1175 + t1176;
-        let t1178: S = t1174 + t1177;
-        let t1179: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t1160;
-        let t1180: S = t328 * t1162;
-        let t1181: S = t317 * t1179;
-        let t1182: S = t1180 + t1181;
-        let t1183: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1158;
-        let t1184: S = t1182 - t1183;
-        let t1185: S = t1184 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t1186: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t1158;
-        let t1187: S = t334 * t1162;
-        let t1188: S = t317 * t1186;
-        let t1189: S = t1187 + t1188;
-        let t1190: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t1160;
-        let t1191: S = t1189 - t1190;
-        let t1192: S = t1191 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t1193: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964)
-            * t1158;
-        let t1194: S = t339 * t1160;
-        let t1195: S = t315 * t1193;
-        let t1196: S = t1194 + t1195;
-        let t1197: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t1162;
-        let t1198: S = t1196 - t1197;
-        let t1199: S = t1198 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t1200: S = t1073 + t1122;
-        let t1201: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1200;
-        let t1202: S = t1021 + t1201;
-        let t1203: S = t1171 + t1202;
-        let t1204: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1203;
-        let t1205: S = t987 + t1204;
-        let t1206: S = t1080 + t1129;
-        let t1207: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1206;
-        let t1208: S = t1028 + t1207;
-        let t1209: S = t1178 + t1208;
-        let t1210: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1209;
-        let t1211: S = t992 + t1210;
-        let t1212: S = t1064 + t1113;
-        let t1213: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1212;
-        let t1214: S = t1012 + t1213;
-        let t1215: S = t1162 + t1214;
-        let t1216: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1215;
-        let t1217: S = t996 + t1216;
-        let t1218: S = t1087 + t1136;
-        let t1219: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1218;
-        let t1220: S = t1036 + t1219;
-        let t1221: S = t1185 + t1220;
-        let t1222: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1221;
-        let t1223: S = t1001 + t1222;
-        let t1224: S = t1094 + t1143;
-        let t1225: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1224;
-        let t1226: S = t1044 + t1225;
-        let t1227: S = t1192 + t1226;
-        let t1228: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1227;
-        let t1229: S = t1007 + t1228;
-        let t1230: S = t1101 + t1150;
-        let t1231: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1230;
-        let t1232: S = t1052 + t1231;
-        let t1233: S = t1199 + t1232;
-        let t1234: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1233;
-        let t1235: S = t1012 + t1234;
-        let t1236: S = t21 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t1237: S = t30 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t1240: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1236;
-        let t1241: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1237;
-        let t1244: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t390;
-        let t1245: S = t58 * t1240;
-        let t1246: S = t53 * t1244;
-        let t1247: S = t1245 + t1246;
-        let t1248: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t58;
-        let t1249: S = t60 * t1241;
-        let t1250: S = t55 * t1248;
-        let t1251: S = t1249 + t1250;
-        let t1252: S = t1247 - t1251;
-        let t1253: S = t60 * t1240;
-        let t1254: S = t53 * t1248;
-        let t1255: S = t1253 + t1254;
-        let t1256: S = t58 * t1241;
-        let t1257: S = t55 * t1244;
-        let t1258: S = t1256 + t1257;
-        let t1259: S = t1255 + t1258;
-        let t1260: S = <S as ::mpc_runtime::Scalar>::constant(1.69) * t1237;
-        let t1262: S = t55 * <S as ::mpc_runtime::Scalar>::constant(32.63659420289855);
-        let t1263: S = t57 * t1260;
-        let t1264: S = t1262 + t1263;
-        let t1265: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t1236;
-        let t1266: S = t1264 - t1265;
-        let t1267: S = t1266 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t1268: S = <S as ::mpc_runtime::Scalar>::constant(-1.29) * t1236;
-        let t1270: S = t53 * <S as ::mpc_runtime::Scalar>::constant(-24.91195652173913);
-        let t1271: S = t57 * t1268;
-        let t1272: S = t1270 + t1271;
-        let t1273: S = <S as ::mpc_runtime::Scalar>::constant(0.35000000000000003)
-            * t1237;
-        let t1274: S = t1272 - t1273;
-        let t1275: S = t1274 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t1276: S = <S as ::mpc_runtime::Scalar>::constant(-0.39999999999999986)
-            * t1236;
-        let t1277: S = t79 * t1241;
-        let t1278: S = t55 * t1276;
-        let t1279: S = t1277 + t1278;
-        let t1281: S = t1279
-            - <S as ::mpc_runtime::Scalar>::constant(1.8346014492753622);
-        let t1282: S = t1281 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t1286: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1267;
-        let t1287: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1275;
-        let t1288: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1282;
-        let t1289: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t1288;
-        let t1290: S = t397
-            * <S as ::mpc_runtime::Scalar>::constant(0.04827898550724638);
-        let t1291: S = t97 * t1286;
-        let t1292: S = t92 * t1290;
-        let t1293: S = t1291 + t1292;
-        let t1294: S = t97 * <S as ::mpc_runtime::Scalar>::constant(0.04827898550724638);
-        let t1295: S = t99 * t1287;
-        let t1296: S = t94 * t1294;
-        let t1297: S = t1295 + t1296;
-        let t1298: S = t1293 - t1297;
-        let t1299: S = t99 * t1286;
-        let t1300: S = t92 * t1294;
-        let t1301: S = t1299 + t1300;
-        let t1302: S = t97 * t1287;
-        let t1303: S = t94 * t1290;
-        let t1304: S = t1302 + t1303;
-        let t1305: S = t1301 + t1304;
-        let t1306: S = <S as ::mpc_runtime::Scalar>::constant(1.69) * t1275;
-        let t1307: S = t107 * t1289;
-        let t1308: S = t96 * t1306;
-        let t1309: S = t1307 + t1308;
-        let t1310: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t1267;
-        let t1311: S = t1309 - t1310;
-        let t1312: S = t1311 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t1313: S = <S as ::mpc_runtime::Scalar>::constant(-1.29) * t1267;
-        let t1314: S = t113 * t1289;
-        let t1315: S = t96 * t1313;
-        let t1316: S = t1314 + t1315;
-        let t1317: S = <S as ::mpc_runtime::Scalar>::constant(0.35000000000000003)
-            * t1275;
-        let t1318: S = t1316 - t1317;
-        let t1319: S = t1318 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t1320: S = <S as ::mpc_runtime::Scalar>::constant(-0.39999999999999986)
-            * t1267;
-        let t1321: S = t118 * t1287;
-        let t1322: S = t94 * t1320;
-        let t1323: S = t1321 + t1322;
-        let t1324: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t1289;
-        let t1325: S = t1323 - t1324;
-        let t1326: S = t1325 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t1329: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t1289;
-        let t1330: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t1312;
-        let t1331: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t1319;
-        let t1332: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t1326;
-        let t1333: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t1332;
+        let t1205: S = S::constant(0.016666666666666666)
+            * (t137 * t939 + t132 * t943 - (t139 * t941 + t134 * t947)
+                + (S::constant(2.0)
+                    * (t58 * t858 - t60 * S::constant(0.9896449704142012)
+                        + (t97 * t895 + t92 * t899 - (t99 * t897 + t94 * t903))) - t12))
+            + S::constant(0.016666666666666666)
+                * (t318 * t1158 + t313 * t1163 - (t320 * t1160 + t315 * t1167)
+                    + (t201 * t1001 + t188 * t1013 - (t203 * t1007 + t194 * t1017)
+                        + S::constant(2.0)
+                            * (t240 * t1060 + t235 * t1065
+                                - (t242 * t1062 + t237 * t1069)
+                                + (t279 * t1109 + t274 * t1114
+                                    - (t281 * t1111 + t276 * t1118)))));
+        let t1211: S = S::constant(0.016666666666666666)
+            * (t139 * t939 + t132 * t947 + (t137 * t941 + t134 * t943)
+                + (t10
+                    + S::constant(2.0)
+                        * (t60 * t858 + t58 * S::constant(0.9896449704142012)
+                            + (t99 * t895 + t92 * t903 + (t97 * t897 + t94 * t899)))))
+            + S::constant(0.016666666666666666)
+                * (t320 * t1158 + t313 * t1167 + (t318 * t1160 + t315 * t1163)
+                    + (t203 * t1001 + t188 * t1017 + (t201 * t1007 + t194 * t1013)
+                        + S::constant(2.0)
+                            * (t242 * t1060 + t235 * t1069
+                                + (t240 * t1062 + t237 * t1065)
+                                + (t281 * t1109 + t274 * t1118
+                                    + (t279 * t1111 + t276 * t1114)))));
+        let t1217: S = t996
+            + S::constant(0.016666666666666666)
+                * (t1162 + (t1012 + S::constant(2.0) * (t1064 + t1113)));
+        let t1223: S = t1001
+            + S::constant(0.016666666666666666)
+                * ((t328 * t1162 + t317 * (S::constant(33.8) * t1160)
+                    - S::constant(2.0) * t1158) / S::constant(25.8)
+                    + (t1036 + S::constant(2.0) * (t1087 + t1136)));
+        let t1229: S = t1007
+            + S::constant(0.016666666666666666)
+                * ((t334 * t1162 + t317 * (S::constant(-25.8) * t1158)
+                    - S::constant(7.0) * t1160) / S::constant(33.8)
+                    + (t1044 + S::constant(2.0) * (t1094 + t1143)));
+        let t1235: S = t1012
+            + S::constant(0.016666666666666666)
+                * ((t339 * t1160 + t315 * (S::constant(-7.9999999999999964) * t1158)
+                    - S::constant(1.9) * t1162) / S::constant(2.76)
+                    + (t1052 + S::constant(2.0) * (t1101 + t1150)));
+        let t1236: S = t21 / S::constant(25.8);
+        let t1237: S = t30 / S::constant(33.8);
+        let t1240: S = S::constant(0.05) * t1236;
+        let t1241: S = S::constant(0.05) * t1237;
+        let t1244: S = S::constant(0.05) * t390;
+        let t1248: S = S::constant(0.05) * t58;
+        let t1267: S = (t55 * S::constant(32.63659420289855)
+            + t57 * (S::constant(1.69) * t1237) - S::constant(0.1) * t1236)
+            / S::constant(25.8);
+        let t1275: S = (t53 * S::constant(-24.91195652173913)
+            + t57 * (S::constant(-1.29) * t1236)
+            - S::constant(0.35000000000000003) * t1237) / S::constant(33.8);
+        let t1282: S = (t79 * t1241 + t55 * (S::constant(-0.39999999999999986) * t1236)
+            - S::constant(1.8346014492753622)) / S::constant(2.76);
+        let t1286: S = S::constant(0.05) * t1267;
+        let t1287: S = S::constant(0.05) * t1275;
+        let t1289: S = S::constant(1.0) + S::constant(0.05) * t1282;
+        let t1290: S = t397 * S::constant(0.04827898550724638);
+        let t1294: S = t97 * S::constant(0.04827898550724638);
+        let t1312: S = (t107 * t1289 + t96 * (S::constant(1.69) * t1275)
+            - S::constant(0.1) * t1267) / S::constant(25.8);
+        let t1319: S = (t113 * t1289 + t96 * (S::constant(-1.29) * t1267)
+            - S::constant(0.35000000000000003) * t1275) / S::constant(33.8);
+        let t1326: S = (t118 * t1287 + t94 * (S::constant(-0.39999999999999986) * t1267)
+            - S::constant(1.9) * t1289) / S::constant(2.76);
+        let t1329: S = S::constant(0.1) * t1289;
+        let t1330: S = S::constant(0.1) * t1312;
+        let t1331: S = S::constant(0.1) * t1319;
+        let t1333: S = S::constant(1.0) + S::constant(0.1) * t1326;
         let t1334: S = t404 * t1329;
-        let t1335: S = t137 * t1330;
-        let t1336: S = t132 * t1334;
-        let t1337: S = t1335 + t1336;
         let t1338: S = t137 * t1329;
-        let t1339: S = t139 * t1331;
-        let t1340: S = t134 * t1338;
-        let t1341: S = t1339 + t1340;
-        let t1342: S = t1337 - t1341;
-        let t1343: S = t139 * t1330;
-        let t1344: S = t132 * t1338;
-        let t1345: S = t1343 + t1344;
-        let t1346: S = t137 * t1331;
-        let t1347: S = t134 * t1334;
-        let t1348: S = t1346 + t1347;
-        let t1349: S = t1345 + t1348;
-        let t1350: S = <S as ::mpc_runtime::Scalar>::constant(3.38) * t1319;
-        let t1351: S = t147 * t1333;
-        let t1352: S = t136 * t1350;
-        let t1353: S = t1351 + t1352;
-        let t1354: S = <S as ::mpc_runtime::Scalar>::constant(0.2) * t1312;
-        let t1355: S = t1353 - t1354;
-        let t1356: S = t1355 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t1357: S = <S as ::mpc_runtime::Scalar>::constant(-2.58) * t1312;
-        let t1358: S = t153 * t1333;
-        let t1359: S = t136 * t1357;
-        let t1360: S = t1358 + t1359;
-        let t1361: S = <S as ::mpc_runtime::Scalar>::constant(0.7000000000000001)
-            * t1319;
-        let t1362: S = t1360 - t1361;
-        let t1363: S = t1362 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t1364: S = <S as ::mpc_runtime::Scalar>::constant(-0.7999999999999997)
-            * t1312;
-        let t1365: S = t158 * t1331;
-        let t1366: S = t134 * t1364;
-        let t1367: S = t1365 + t1366;
-        let t1368: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t1333;
-        let t1369: S = t1367 - t1368;
-        let t1370: S = t1369 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t1371: S = t1252 + t1298;
-        let t1372: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1371;
-        let t1373: S = t1342 + t1372;
-        let t1374: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1373;
-        let t1375: S = t1259 + t1305;
-        let t1376: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1375;
-        let t1377: S = t1349 + t1376;
-        let t1378: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1377;
-        let t1379: S = <S as ::mpc_runtime::Scalar>::constant(0.9655797101449275)
-            + t1289;
-        let t1380: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1379;
-        let t1381: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t1380;
-        let t1382: S = t1333 + t1381;
-        let t1383: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1382;
-        let t1384: S = t1267 + t1312;
-        let t1385: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1384;
-        let t1386: S = t1236 + t1385;
-        let t1387: S = t1356 + t1386;
-        let t1388: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1387;
-        let t1389: S = t1275 + t1319;
-        let t1390: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1389;
-        let t1391: S = t1237 + t1390;
-        let t1392: S = t1363 + t1391;
-        let t1393: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1392;
-        let t1394: S = t1282 + t1326;
-        let t1395: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1394;
-        let t1396: S = <S as ::mpc_runtime::Scalar>::constant(-0.6884057971014493)
-            + t1395;
-        let t1397: S = t1370 + t1396;
-        let t1398: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1397;
-        let t1399: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t1398;
+        let t1383: S = S::constant(0.016666666666666666)
+            * (t1333
+                + (S::constant(1.0)
+                    + S::constant(2.0) * (S::constant(0.9655797101449275) + t1289)));
+        let t1387: S = (t147 * t1333 + t136 * (S::constant(3.38) * t1319)
+            - S::constant(0.2) * t1312) / S::constant(25.8)
+            + (t1236 + S::constant(2.0) * (t1267 + t1312));
+        let t1388: S = S::constant(0.016666666666666666) * t1387;
+        let t1392: S = (t153 * t1333 + t136 * (S::constant(-2.58) * t1312)
+            - S::constant(0.7000000000000001) * t1319) / S::constant(33.8)
+            + (t1237 + S::constant(2.0) * (t1275 + t1319));
+        let t1393: S = S::constant(0.016666666666666666) * t1392;
+        let t1399: S = S::constant(1.0)
+            + S::constant(0.016666666666666666)
+                * ((t158 * t1331 + t134 * (S::constant(-0.7999999999999997) * t1312)
+                    - S::constant(1.9) * t1333) / S::constant(2.76)
+                    + (S::constant(-0.6884057971014493)
+                        + S::constant(2.0) * (t1282 + t1326)));
         let t1400: S = t419 * t1383;
-        let t1401: S = t201 * t1388;
-        let t1402: S = t188 * t1400;
-        let t1403: S = t1401 + t1402;
         let t1404: S = t201 * t1383;
-        let t1405: S = t203 * t1393;
-        let t1406: S = t194 * t1404;
-        let t1407: S = t1405 + t1406;
-        let t1408: S = t1403 - t1407;
-        let t1409: S = t203 * t1388;
-        let t1410: S = t188 * t1404;
-        let t1411: S = t1409 + t1410;
-        let t1412: S = t201 * t1393;
-        let t1413: S = t194 * t1400;
-        let t1414: S = t1412 + t1413;
-        let t1415: S = t1411 + t1414;
-        let t1416: S = <S as ::mpc_runtime::Scalar>::constant(0.5633333333333332)
-            * t1392;
-        let t1417: S = t211 * t1399;
-        let t1418: S = t200 * t1416;
-        let t1419: S = t1417 + t1418;
-        let t1420: S = <S as ::mpc_runtime::Scalar>::constant(0.03333333333333333)
-            * t1387;
-        let t1421: S = t1419 - t1420;
-        let t1422: S = t1421 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t1423: S = <S as ::mpc_runtime::Scalar>::constant(-0.43) * t1387;
-        let t1424: S = t217 * t1399;
-        let t1425: S = t200 * t1423;
-        let t1426: S = t1424 + t1425;
-        let t1427: S = <S as ::mpc_runtime::Scalar>::constant(0.11666666666666667)
-            * t1392;
-        let t1428: S = t1426 - t1427;
-        let t1429: S = t1428 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t1430: S = <S as ::mpc_runtime::Scalar>::constant(-0.13333333333333328)
-            * t1387;
-        let t1431: S = t222 * t1393;
-        let t1432: S = t194 * t1430;
-        let t1433: S = t1431 + t1432;
-        let t1434: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t1399;
-        let t1435: S = t1433 - t1434;
-        let t1436: S = t1435 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t1441: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1399;
-        let t1442: S = t1383 + t1441;
-        let t1443: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1422;
-        let t1444: S = t1388 + t1443;
-        let t1445: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1429;
-        let t1446: S = t1393 + t1445;
-        let t1447: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1436;
-        let t1448: S = t1399 + t1447;
+        let t1422: S = (t211 * t1399 + t200 * (S::constant(0.5633333333333332) * t1392)
+            - S::constant(0.03333333333333333) * t1387) / S::constant(25.8);
+        let t1429: S = (t217 * t1399 + t200 * (S::constant(-0.43) * t1387)
+            - S::constant(0.11666666666666667) * t1392) / S::constant(33.8);
+        let t1436: S = (t222 * t1393 + t194 * (S::constant(-0.13333333333333328) * t1387)
+            - S::constant(1.9) * t1399) / S::constant(2.76);
+        let t1442: S = t1383 + S::constant(0.05) * t1399;
+        let t1444: S = t1388 + S::constant(0.05) * t1422;
+        let t1446: S = t1393 + S::constant(0.05) * t1429;
+        let t1448: S = t1399 + S::constant(0.05) * t1436;
         let t1449: S = t428 * t1442;
-        let t1450: S = t240 * t1444;
-        let t1451: S = t235 * t1449;
-        let t1452: S = t1450 + t1451;
         let t1453: S = t240 * t1442;
-        let t1454: S = t242 * t1446;
-        let t1455: S = t237 * t1453;
-        let t1456: S = t1454 + t1455;
-        let t1457: S = t1452 - t1456;
-        let t1458: S = t242 * t1444;
-        let t1459: S = t235 * t1453;
-        let t1460: S = t1458 + t1459;
-        let t1461: S = t240 * t1446;
-        let t1462: S = t237 * t1449;
-        let t1463: S = t1461 + t1462;
-        let t1464: S = t1460 + t1463;
-        let t1465: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t1446;
-        let t1466: S = t250 * t1448;
-        let t1467: S = t239 * t1465;
-        let t1468: S = t1466 + t1467;
-        let t1469: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1444;
-        let t1470: S = t1468 - t1469;
-        let t1471: S = t1470 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t1472: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t1444;
-        let t1473: S = t256 * t1448;
-        let t1474: S = t239 * t1472;
-        let t1475: S = t1473 + t1474;
-        let t1476: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t1446;
-        let t1477: S = t1475 - t1476;
-        let t1478: S = t1477 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t1479: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964)
-            * t1444;
-        let t1480: S = t261 * t1446;
-        let t1481: S = t237 * t1479;
-        let t1482: S = t1480 + t1481;
-        let t1483: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t1448;
-        let t1484: S = t1482 - t1483;
-        let t1485: S = t1484 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t1490: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1448;
-        let t1491: S = t1383 + t1490;
-        let t1492: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1471;
-        let t1493: S = t1388 + t1492;
-        let t1494: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1478;
-        let t1495: S = t1393 + t1494;
-        let t1496: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1485;
-        let t1497: S = t1399 + t1496;
+        let t1471: S = (t250 * t1448 + t239 * (S::constant(33.8) * t1446)
+            - S::constant(2.0) * t1444) / S::constant(25.8);
+        let t1478: S = (t256 * t1448 + t239 * (S::constant(-25.8) * t1444)
+            - S::constant(7.0) * t1446) / S::constant(33.8);
+        let t1485: S = (t261 * t1446 + t237 * (S::constant(-7.9999999999999964) * t1444)
+            - S::constant(1.9) * t1448) / S::constant(2.76);
+        let t1491: S = t1383 + S::constant(0.05) * t1448;
+        let t1493: S = t1388 + S::constant(0.05) * t1471;
+        let t1495: S = t1393 + S::constant(0.05) * t1478;
+        let t1497: S = t1399 + S::constant(0.05) * t1485;
         let t1498: S = t437 * t1491;
-        let t1499: S = t279 * t1493;
-        let t1500: S = t274 * t1498;
-        let t1501: S = t1499 + t1500;
         let t1502: S = t279 * t1491;
-        let t1503: S = t281 * t1495;
-        let t1504: S = t276 * t1502;
-        let t1505: S = t1503 + t1504;
-        let t1506: S = t1501 - t1505;
-        let t1507: S = t281 * t1493;
-        let t1508: S = t274 * t1502;
-        let t1509: S = t1507 + t1508;
-        let t1510: S = t279 * t1495;
-        let t1511: S = t276 * t1498;
-        let t1512: S = t1510 + t1511;
-        let t1513: S = t1509 + t1512;
-        let t1514: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t1495;
-        let t1515: S = t289 * t1497;
-        let t1516: S = t278 * t1514;
-        let t1517: S = t1515 + t1516;
-        let t1518: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1493;
-        let t1519: S = t1517 - t1518;
-        let t1520: S = t1519 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t1521: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t1493;
-        let t1522: S = t295 * t1497;
-        let t1523: S = t278 * t1521;
-        let t1524: S = t1522 + t1523;
-        let t1525: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t1495;
-        let t1526: S = t1524 - t1525;
-        let t1527: S = t1526 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t1528: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964)
-            * t1493;
-        let t1529: S = t300 * t1495;
-        let t1530: S = t276 * t1528;
-        let t1531: S = t1529 + t1530;
-        let t1532: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t1497;
-        let t1533: S = t1531 - t1532;
-        let t1534: S = t1533 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t1539: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t1497;
-        let t1540: S = t1383 + t1539;
-        let t1541: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t1520;
-        let t1542: S = t1388 + t1541;
-        let t1543: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t1527;
-        let t1544: S = t1393 + t1543;
-        let t1545: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t1534;
-        let t1546: S = t1399 + t1545;
+        let t1520: S = (t289 * t1497 + t278 * (S::constant(33.8) * t1495)
+            - S::constant(2.0) * t1493) / S::constant(25.8);
+        let t1527: S = (t295 * t1497 + t278 * (S::constant(-25.8) * t1493)
+            - S::constant(7.0) * t1495) / S::constant(33.8);
+        let t1534: S = (t300 * t1495 + t276 * (S::constant(-7.9999999999999964) * t1493)
+            - S::constant(1.9) * t1497) / S::constant(2.76);
+        let t1540: S = t1383 + S::constant(0.1) * t1497;
+        let t1542: S = t1388 + S::constant(0.1) * t1520;
+        let t1544: S = t1393 + S::constant(0.1) * t1527;
+        let t1546: S = t1399 + S::constant(0.1) * t1534;
         let t1547: S = t446 * t1540;
-        let t1548: S = t318 * t1542;
-        let t1549: S = t313 * t1547;
-        let t1550: S = t1548 + t1549;
         let t1551: S = t318 * t1540;
-        let t1552: S = t320 * t1544;
-        let t1553: S = t315 * t1551;
-        let t1554: S = t1552 + t1553;
-        let t1555: S = t1550 - t1554;
-        let t1556: S = t320 * t1542;
-        let t1557: S = t313 * t1551;
-        let t1558: S = t1556 + t1557;
-        let t1559: S = t318 * t1544;
-        let t1560: S = t315 * t1547;
-        let t1561: S = t1559 + t1560;
-        let t1562: S = t1558 + t1561;
-        let t1563: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t1544;
-        let t1564: S = t328 * t1546;
-        let t1565: S = t317 * t1563;
-        let t1566: S = t1564 + t1565;
-        let t1567: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1542;
-        let t1568: S = t1566 - t1567;
-        let t1569: S = t1568 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t1570: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t1542;
-        let t1571: S = t334 * t1546;
-        let t1572: S = t317 * t1570;
-        let t1573: S = t1571 + t1572;
-        let t1574: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t1544;
-        let t1575: S = t1573 - t1574;
-        let t1576: S = t1575 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t1577: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964)
-            * t1542;
-        let t1578: S = t339 * t1544;
-        let t1579: S = t315 * t1577;
-        let t1580: S = t1578 + t1579;
-        let t1581: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t1546;
-        let t1582: S = t1580 - t1581;
-        let t1583: S = t1582 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t1584: S = t1457 + t1506;
-        let t1585: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1584;
-        let t1586: S = t1408 + t1585;
-        let t1587: S = t1555 + t1586;
-        let t1588: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1587;
-        let t1589: S = t1374 + t1588;
-        let t1590: S = t1464 + t1513;
-        let t1591: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1590;
-        let t1592: S = t1415 + t1591;
-        let t1593: S = t1562 + t1592;
-        let t1594: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1593;
-        let t1595: S = t1378 + t1594;
-        let t1596: S = t1448 + t1497;
-        let t1597: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1596;
-        let t1598: S = t1399 + t1597;
-        let t1599: S = t1546 + t1598;
-        let t1600: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1599;
-        let t1601: S = t1383 + t1600;
-        let t1602: S = t1471 + t1520;
-        let t1603: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1602;
-        let t1604: S = t1422 + t1603;
-        let t1605: S = t1569 + t1604;
-        let t1606: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1605;
-        let t1607: S = t1388 + t1606;
-        let t1608: S = t1478 + t1527;
-        let t1609: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1608;
-        let t1610: S = t1429 + t1609;
-        let t1611: S = t1576 + t1610;
-        let t1612: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1611;
-        let t1613: S = t1393 + t1612;
-        let t1614: S = t1485 + t1534;
-        let t1615: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1614;
-        let t1616: S = t1436 + t1615;
-        let t1617: S = t1583 + t1616;
-        let t1618: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1617;
-        let t1619: S = t1399 + t1618;
-        let t1622: S = t58
-            * <S as ::mpc_runtime::Scalar>::constant(0.001937984496124031);
-        let t1623: S = t60
-            * <S as ::mpc_runtime::Scalar>::constant(0.001937984496124031);
-        let t1627: S = t57 * <S as ::mpc_runtime::Scalar>::constant(-0.05);
-        let t1628: S = t1627 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t1630: S = t55
-            * <S as ::mpc_runtime::Scalar>::constant(-0.015503875968992241);
-        let t1631: S = t1630 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t1636: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1628;
-        let t1637: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1631;
-        let t1638: S = t97
-            * <S as ::mpc_runtime::Scalar>::constant(0.0019304729283095966);
-        let t1639: S = t99 * t1636;
-        let t1640: S = t1638 - t1639;
-        let t1641: S = t99
-            * <S as ::mpc_runtime::Scalar>::constant(0.0019304729283095966);
-        let t1642: S = t97 * t1636;
-        let t1643: S = t1641 + t1642;
-        let t1644: S = <S as ::mpc_runtime::Scalar>::constant(1.69) * t1628;
-        let t1645: S = t107 * t1637;
-        let t1646: S = t96 * t1644;
-        let t1647: S = t1645 + t1646;
-        let t1648: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t1647;
-        let t1650: S = t1648
-            - <S as ::mpc_runtime::Scalar>::constant(0.0038609458566191933);
-        let t1651: S = t1650 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t1653: S = t113 * t1637;
-        let t1654: S = t96 * <S as ::mpc_runtime::Scalar>::constant(-0.0498062015503876);
-        let t1655: S = t1653 + t1654;
-        let t1656: S = <S as ::mpc_runtime::Scalar>::constant(0.35000000000000003)
-            * t1628;
-        let t1657: S = t1655 - t1656;
-        let t1658: S = t1657 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t1660: S = t118 * t1636;
-        let t1661: S = t94
-            * <S as ::mpc_runtime::Scalar>::constant(-0.015443783426476766);
-        let t1662: S = t1660 + t1661;
-        let t1663: S = <S as ::mpc_runtime::Scalar>::constant(0.095) * t1631;
-        let t1664: S = t1662 - t1663;
-        let t1665: S = t1664 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t1668: S = <S as ::mpc_runtime::Scalar>::constant(0.005000000000000001)
-            * t1631;
-        let t1669: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t1651;
-        let t1670: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t1658;
-        let t1671: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t1665;
+        let t1589: S = S::constant(0.016666666666666666)
+            * (t137 * t1330 + t132 * t1334 - (t139 * t1331 + t134 * t1338)
+                + S::constant(2.0)
+                    * (t58 * t1240 + t53 * t1244 - (t60 * t1241 + t55 * t1248)
+                        + (t97 * t1286 + t92 * t1290 - (t99 * t1287 + t94 * t1294))))
+            + S::constant(0.016666666666666666)
+                * (t318 * t1542 + t313 * t1547 - (t320 * t1544 + t315 * t1551)
+                    + (t201 * t1388 + t188 * t1400 - (t203 * t1393 + t194 * t1404)
+                        + S::constant(2.0)
+                            * (t240 * t1444 + t235 * t1449
+                                - (t242 * t1446 + t237 * t1453)
+                                + (t279 * t1493 + t274 * t1498
+                                    - (t281 * t1495 + t276 * t1502)))));
+        let t1595: S = S::constant(0.016666666666666666)
+            * (t139 * t1330 + t132 * t1338 + (t137 * t1331 + t134 * t1334)
+                + S::constant(2.0)
+                    * (t60 * t1240 + t53 * t1248 + (t58 * t1241 + t55 * t1244)
+                        + (t99 * t1286 + t92 * t1294 + (t97 * t1287 + t94 * t1290))))
+            + S::constant(0.016666666666666666)
+                * (t320 * t1542 + t313 * t1551 + (t318 * t1544 + t315 * t1547)
+                    + (t203 * t1388 + t188 * t1404 + (t201 * t1393 + t194 * t1400)
+                        + S::constant(2.0)
+                            * (t242 * t1444 + t235 * t1453
+                                + (t240 * t1446 + t237 * t1449)
+                                + (t281 * t1493 + t274 * t1502
+                                    + (t279 * t1495 + t276 * t1498)))));
+        let t1601: S = t1383
+            + S::constant(0.016666666666666666)
+                * (t1546 + (t1399 + S::constant(2.0) * (t1448 + t1497)));
+        let t1607: S = t1388
+            + S::constant(0.016666666666666666)
+                * ((t328 * t1546 + t317 * (S::constant(33.8) * t1544)
+                    - S::constant(2.0) * t1542) / S::constant(25.8)
+                    + (t1422 + S::constant(2.0) * (t1471 + t1520)));
+        let t1613: S = t1393
+            + S::constant(0.016666666666666666)
+                * ((t334 * t1546 + t317 * (S::constant(-25.8) * t1542)
+                    - S::constant(7.0) * t1544) / S::constant(33.8)
+                    + (t1429 + S::constant(2.0) * (t1478 + t1527)));
+        let t1619: S = t1399
+            + S::constant(0.016666666666666666)
+                * ((t339 * t1544 + t315 * (S::constant(-7.9999999999999964) * t1542)
+                    - S::constant(1.9) * t1546) / S::constant(2.76)
+                    + (t1436 + S::constant(2.0) * (t1485 + t1534)));
+        let t1628: S = t57 * S::constant(-0.05) / S::constant(33.8);
+        let t1631: S = t55 * S::constant(-0.015503875968992241) / S::constant(2.76);
+        let t1636: S = S::constant(0.05) * t1628;
+        let t1637: S = S::constant(0.05) * t1631;
+        let t1651: S = (S::constant(1.0)
+            + (t107 * t1637 + t96 * (S::constant(1.69) * t1628))
+            - S::constant(0.0038609458566191933)) / S::constant(25.8);
+        let t1658: S = (t113 * t1637 + t96 * S::constant(-0.0498062015503876)
+            - S::constant(0.35000000000000003) * t1628) / S::constant(33.8);
+        let t1665: S = (t118 * t1636 + t94 * S::constant(-0.015443783426476766)
+            - S::constant(0.095) * t1631) / S::constant(2.76);
+        let t1668: S = S::constant(0.005000000000000001) * t1631;
+        let t1669: S = S::constant(0.1) * t1651;
+        let t1670: S = S::constant(0.1) * t1658;
+        let t1671: S = S::constant(0.1) * t1665;
         let t1672: S = t404 * t1668;
-        let t1673: S = t137 * t1669;
-        let t1674: S = t132 * t1672;
-        let t1675: S = t1673 + t1674;
         let t1676: S = t137 * t1668;
-        let t1677: S = t139 * t1670;
-        let t1678: S = t134 * t1676;
-        let t1679: S = t1677 + t1678;
-        let t1680: S = t1675 - t1679;
-        let t1681: S = t139 * t1669;
-        let t1682: S = t132 * t1676;
-        let t1683: S = t1681 + t1682;
-        let t1684: S = t137 * t1670;
-        let t1685: S = t134 * t1672;
-        let t1686: S = t1684 + t1685;
-        let t1687: S = t1683 + t1686;
-        let t1688: S = <S as ::mpc_runtime::Scalar>::constant(3.38) * t1658;
-        let t1689: S = t147 * t1671;
-        let t1690: S = t136 * t1688;
-        let t1691: S = t1689 + t1690;
-        let t1692: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t1691;
-        let t1693: S = <S as ::mpc_runtime::Scalar>::constant(0.2) * t1651;
-        let t1694: S = t1692 - t1693;
-        let t1695: S = t1694 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t1696: S = <S as ::mpc_runtime::Scalar>::constant(-2.58) * t1651;
-        let t1697: S = t153 * t1671;
-        let t1698: S = t136 * t1696;
-        let t1699: S = t1697 + t1698;
-        let t1700: S = <S as ::mpc_runtime::Scalar>::constant(0.7000000000000001)
-            * t1658;
-        let t1701: S = t1699 - t1700;
-        let t1702: S = t1701 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t1703: S = <S as ::mpc_runtime::Scalar>::constant(-0.7999999999999997)
-            * t1651;
-        let t1704: S = t158 * t1670;
-        let t1705: S = t134 * t1703;
-        let t1706: S = t1704 + t1705;
-        let t1707: S = <S as ::mpc_runtime::Scalar>::constant(0.19) * t1665;
-        let t1708: S = t1706 - t1707;
-        let t1709: S = t1708 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t1710: S = t1622 + t1640;
-        let t1711: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1710;
-        let t1712: S = t1680 + t1711;
-        let t1713: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1712;
-        let t1714: S = t1623 + t1643;
-        let t1715: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1714;
-        let t1716: S = t1687 + t1715;
-        let t1717: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1716;
-        let t1718: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t1631;
-        let t1719: S = t1671 + t1718;
-        let t1720: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1719;
-        let t1721: S = <S as ::mpc_runtime::Scalar>::constant(0.03860945856619193)
-            + t1651;
-        let t1722: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1721;
-        let t1723: S = <S as ::mpc_runtime::Scalar>::constant(0.03875968992248062)
-            + t1722;
-        let t1724: S = t1695 + t1723;
-        let t1725: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1724;
-        let t1726: S = t1628 + t1658;
-        let t1727: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1726;
-        let t1728: S = t1702 + t1727;
-        let t1729: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1728;
-        let t1730: S = t1631 + t1665;
-        let t1731: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1730;
-        let t1732: S = t1709 + t1731;
-        let t1733: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1732;
+        let t1720: S = S::constant(0.016666666666666666)
+            * (t1671 + S::constant(0.1) * t1631);
+        let t1724: S = (S::constant(1.0)
+            + (t147 * t1671 + t136 * (S::constant(3.38) * t1658))
+            - S::constant(0.2) * t1651) / S::constant(25.8)
+            + (S::constant(0.03875968992248062)
+                + S::constant(2.0) * (S::constant(0.03860945856619193) + t1651));
+        let t1725: S = S::constant(0.016666666666666666) * t1724;
+        let t1728: S = (t153 * t1671 + t136 * (S::constant(-2.58) * t1651)
+            - S::constant(0.7000000000000001) * t1658) / S::constant(33.8)
+            + S::constant(2.0) * (t1628 + t1658);
+        let t1729: S = S::constant(0.016666666666666666) * t1728;
+        let t1732: S = (t158 * t1670 + t134 * (S::constant(-0.7999999999999997) * t1651)
+            - S::constant(0.19) * t1665) / S::constant(2.76)
+            + S::constant(2.0) * (t1631 + t1665);
+        let t1733: S = S::constant(0.016666666666666666) * t1732;
         let t1734: S = t419 * t1720;
-        let t1735: S = t201 * t1725;
-        let t1736: S = t188 * t1734;
-        let t1737: S = t1735 + t1736;
         let t1738: S = t201 * t1720;
-        let t1739: S = t203 * t1729;
-        let t1740: S = t194 * t1738;
-        let t1741: S = t1739 + t1740;
-        let t1742: S = t1737 - t1741;
-        let t1743: S = t203 * t1725;
-        let t1744: S = t188 * t1738;
-        let t1745: S = t1743 + t1744;
-        let t1746: S = t201 * t1729;
-        let t1747: S = t194 * t1734;
-        let t1748: S = t1746 + t1747;
-        let t1749: S = t1745 + t1748;
-        let t1750: S = <S as ::mpc_runtime::Scalar>::constant(0.5633333333333332)
-            * t1728;
-        let t1751: S = t211 * t1733;
-        let t1752: S = t200 * t1750;
-        let t1753: S = t1751 + t1752;
-        let t1754: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t1753;
-        let t1755: S = <S as ::mpc_runtime::Scalar>::constant(0.03333333333333333)
-            * t1724;
-        let t1756: S = t1754 - t1755;
-        let t1757: S = t1756 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t1758: S = <S as ::mpc_runtime::Scalar>::constant(-0.43) * t1724;
-        let t1759: S = t217 * t1733;
-        let t1760: S = t200 * t1758;
-        let t1761: S = t1759 + t1760;
-        let t1762: S = <S as ::mpc_runtime::Scalar>::constant(0.11666666666666667)
-            * t1728;
-        let t1763: S = t1761 - t1762;
-        let t1764: S = t1763 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t1765: S = <S as ::mpc_runtime::Scalar>::constant(-0.13333333333333328)
-            * t1724;
-        let t1766: S = t222 * t1729;
-        let t1767: S = t194 * t1765;
-        let t1768: S = t1766 + t1767;
-        let t1769: S = <S as ::mpc_runtime::Scalar>::constant(0.03166666666666666)
-            * t1732;
-        let t1770: S = t1768 - t1769;
-        let t1771: S = t1770 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t1776: S = <S as ::mpc_runtime::Scalar>::constant(0.0008333333333333334)
-            * t1732;
-        let t1777: S = t1720 + t1776;
-        let t1778: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1757;
-        let t1779: S = t1725 + t1778;
-        let t1780: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1764;
-        let t1781: S = t1729 + t1780;
-        let t1782: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1771;
-        let t1783: S = t1733 + t1782;
+        let t1757: S = (S::constant(1.0)
+            + (t211 * t1733 + t200 * (S::constant(0.5633333333333332) * t1728))
+            - S::constant(0.03333333333333333) * t1724) / S::constant(25.8);
+        let t1764: S = (t217 * t1733 + t200 * (S::constant(-0.43) * t1724)
+            - S::constant(0.11666666666666667) * t1728) / S::constant(33.8);
+        let t1771: S = (t222 * t1729 + t194 * (S::constant(-0.13333333333333328) * t1724)
+            - S::constant(0.03166666666666666) * t1732) / S::constant(2.76);
+        let t1777: S = t1720 + S::constant(0.0008333333333333334) * t1732;
+        let t1779: S = t1725 + S::constant(0.05) * t1757;
+        let t1781: S = t1729 + S::constant(0.05) * t1764;
+        let t1783: S = t1733 + S::constant(0.05) * t1771;
         let t1784: S = t428 * t1777;
-        let t1785: S = t240 * t1779;
-        let t1786: S = t235 * t1784;
-        let t1787: S = t1785 + t1786;
         let t1788: S = t240 * t1777;
-        let t1789: S = t242 * t1781;
-        let t1790: S = t237 * t1788;
-        let t1791: S = t1789 + t1790;
-        let t1792: S = t1787 - t1791;
-        let t1793: S = t242 * t1779;
-        let t1794: S = t235 * t1788;
-        let t1795: S = t1793 + t1794;
-        let t1796: S = t240 * t1781;
-        let t1797: S = t237 * t1784;
-        let t1798: S = t1796 + t1797;
-        let t1799: S = t1795 + t1798;
-        let t1800: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t1781;
-        let t1801: S = t250 * t1783;
-        let t1802: S = t239 * t1800;
-        let t1803: S = t1801 + t1802;
-        let t1804: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t1803;
-        let t1805: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1779;
-        let t1806: S = t1804 - t1805;
-        let t1807: S = t1806 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t1808: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t1779;
-        let t1809: S = t256 * t1783;
-        let t1810: S = t239 * t1808;
-        let t1811: S = t1809 + t1810;
-        let t1812: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t1781;
-        let t1813: S = t1811 - t1812;
-        let t1814: S = t1813 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t1815: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964)
-            * t1779;
-        let t1816: S = t261 * t1781;
-        let t1817: S = t237 * t1815;
-        let t1818: S = t1816 + t1817;
-        let t1819: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t1783;
-        let t1820: S = t1818 - t1819;
-        let t1821: S = t1820 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t1826: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1783;
-        let t1827: S = t1720 + t1826;
-        let t1828: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1807;
-        let t1829: S = t1725 + t1828;
-        let t1830: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1814;
-        let t1831: S = t1729 + t1830;
-        let t1832: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1821;
-        let t1833: S = t1733 + t1832;
+        let t1807: S = (S::constant(1.0)
+            + (t250 * t1783 + t239 * (S::constant(33.8) * t1781))
+            - S::constant(2.0) * t1779) / S::constant(25.8);
+        let t1814: S = (t256 * t1783 + t239 * (S::constant(-25.8) * t1779)
+            - S::constant(7.0) * t1781) / S::constant(33.8);
+        let t1821: S = (t261 * t1781 + t237 * (S::constant(-7.9999999999999964) * t1779)
+            - S::constant(1.9) * t1783) / S::constant(2.76);
+        let t1827: S = t1720 + S::constant(0.05) * t1783;
+        let t1829: S = t1725 + S::constant(0.05) * t1807;
+        let t1831: S = t1729 + S::constant(0.05) * t1814;
+        let t1833: S = t1733 + S::constant(0.05) * t1821;
         let t1834: S = t437 * t1827;
-        let t1835: S = t279 * t1829;
-        let t1836: S = t274 * t1834;
-        let t1837: S = t1835 + t1836;
         let t1838: S = t279 * t1827;
-        let t1839: S = t281 * t1831;
-        let t1840: S = t276 * t1838;
-        let t1841: S = t1839 + t1840;
-        let t1842: S = t1837 - t1841;
-        let t1843: S = t281 * t1829;
-        let t1844: S = t274 * t1838;
-        let t1845: S = t1843 + t1844;
-        let t1846: S = t279 * t1831;
-        let t1847: S = t276 * t1834;
-        let t1848: S = t1846 + t1847;
-        let t1849: S = t1845 + t1848;
-        let t1850: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t1831;
-        let t1851: S = t289 * t1833;
-        let t1852: S = t278 * t1850;
-        let t1853: S = t1851 + t1852;
-        let t1854: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t1853;
-        let t1855: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1829;
-        let t1856: S = t1854 - t1855;
-        let t1857: S = t1856 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t1858: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t1829;
-        let t1859: S = t295 * t1833;
-        let t1860: S = t278 * t1858;
-        let t1861: S = t1859 + t1860;
-        let t1862: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t1831;
-        let t1863: S = t1861 - t1862;
-        let t1864: S = t1863 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t1865: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964)
-            * t1829;
-        let t1866: S = t300 * t1831;
-        let t1867: S = t276 * t1865;
-        let t1868: S = t1866 + t1867;
-        let t1869: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t1833;
-        let t1870: S = t1868 - t1869;
-        let t1871: S = t1870 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t1876: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t1833;
-        let t1877: S = t1720 + t1876;
-        let t1878: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t1857;
-        let t1879: S = t1725 + t1878;
-        let t1880: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t1864;
-        let t1881: S = t1729 + t1880;
-        let t1882: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t1871;
-        let t1883: S = t1733 + t1882;
+        let t1857: S = (S::constant(1.0)
+            + (t289 * t1833 + t278 * (S::constant(33.8) * t1831))
+            - S::constant(2.0) * t1829) / S::constant(25.8);
+        let t1864: S = (t295 * t1833 + t278 * (S::constant(-25.8) * t1829)
+            - S::constant(7.0) * t1831) / S::constant(33.8);
+        let t1871: S = (t300 * t1831 + t276 * (S::constant(-7.9999999999999964) * t1829)
+            - S::constant(1.9) * t1833) / S::constant(2.76);
+        let t1877: S = t1720 + S::constant(0.1) * t1833;
+        let t1879: S = t1725 + S::constant(0.1) * t1857;
+        let t1881: S = t1729 + S::constant(0.1) * t1864;
+        let t1883: S = t1733 + S::constant(0.1) * t1871;
         let t1884: S = t446 * t1877;
-        let t1885: S = t318 * t1879;
-        let t1886: S = t313 * t1884;
-        let t1887: S = t1885 + t1886;
         let t1888: S = t318 * t1877;
-        let t1889: S = t320 * t1881;
-        let t1890: S = t315 * t1888;
-        let t1891: S = t1889 + t1890;
-        let t1892: S = t1887 - t1891;
-        let t1893: S = t320 * t1879;
-        let t1894: S = t313 * t1888;
-        let t1895: S = t1893 + t1894;
-        let t1896: S = t318 * t1881;
-        let t1897: S = t315 * t1884;
-        let t1898: S = t1896 + t1897;
-        let t1899: S = t1895 + t1898;
-        let t1900: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t1881;
-        let t1901: S = t328 * t1883;
-        let t1902: S = t317 * t1900;
-        let t1903: S = t1901 + t1902;
-        let t1904: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t1903;
-        let t1905: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1879;
-        let t1906: S = t1904 - t1905;
-        let t1907: S = t1906 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t1908: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t1879;
-        let t1909: S = t334 * t1883;
-        let t1910: S = t317 * t1908;
-        let t1911: S = t1909 + t1910;
-        let t1912: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t1881;
-        let t1913: S = t1911 - t1912;
-        let t1914: S = t1913 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t1915: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964)
-            * t1879;
-        let t1916: S = t339 * t1881;
-        let t1917: S = t315 * t1915;
-        let t1918: S = t1916 + t1917;
-        let t1919: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t1883;
-        let t1920: S = t1918 - t1919;
-        let t1921: S = t1920 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t1922: S = t1792 + t1842;
-        let t1923: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1922;
-        let t1924: S = t1742 + t1923;
-        let t1925: S = t1892 + t1924;
-        let t1926: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1925;
-        let t1927: S = t1713 + t1926;
-        let t1928: S = t1799 + t1849;
-        let t1929: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1928;
-        let t1930: S = t1749 + t1929;
-        let t1931: S = t1899 + t1930;
-        let t1932: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1931;
-        let t1933: S = t1717 + t1932;
-        let t1934: S = t1783 + t1833;
-        let t1935: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1934;
-        let t1936: S = t1733 + t1935;
-        let t1937: S = t1883 + t1936;
-        let t1938: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1937;
-        let t1939: S = t1720 + t1938;
-        let t1940: S = t1807 + t1857;
-        let t1941: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1940;
-        let t1942: S = t1757 + t1941;
-        let t1943: S = t1907 + t1942;
-        let t1944: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1943;
-        let t1945: S = t1725 + t1944;
-        let t1946: S = t1814 + t1864;
-        let t1947: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1946;
-        let t1948: S = t1764 + t1947;
-        let t1949: S = t1914 + t1948;
-        let t1950: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1949;
-        let t1951: S = t1729 + t1950;
-        let t1952: S = t1821 + t1871;
-        let t1953: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1952;
-        let t1954: S = t1771 + t1953;
-        let t1955: S = t1921 + t1954;
-        let t1956: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t1955;
-        let t1957: S = t1733 + t1956;
-        let t1961: S = t55 * <S as ::mpc_runtime::Scalar>::constant(0.6123188405797102);
-        let t1962: S = t1961 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t1964: S = t53 * <S as ::mpc_runtime::Scalar>::constant(-0.4673913043478262);
-        let t1965: S = t1964 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t1969: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1962;
-        let t1970: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t1965;
-        let t1972: S = t397
-            * <S as ::mpc_runtime::Scalar>::constant(0.0009057971014492756);
-        let t1973: S = t97 * t1969;
-        let t1974: S = t92 * t1972;
-        let t1975: S = t1973 + t1974;
-        let t1976: S = t97
-            * <S as ::mpc_runtime::Scalar>::constant(0.0009057971014492756);
-        let t1977: S = t99 * t1970;
-        let t1978: S = t94 * t1976;
-        let t1979: S = t1977 + t1978;
-        let t1980: S = t1975 - t1979;
-        let t1981: S = t99 * t1969;
-        let t1982: S = t92 * t1976;
-        let t1983: S = t1981 + t1982;
-        let t1984: S = t97 * t1970;
-        let t1985: S = t94 * t1972;
-        let t1986: S = t1984 + t1985;
-        let t1987: S = t1983 + t1986;
-        let t1988: S = <S as ::mpc_runtime::Scalar>::constant(1.69) * t1965;
-        let t1990: S = t94 * <S as ::mpc_runtime::Scalar>::constant(0.5912426486032346);
-        let t1991: S = t96 * t1988;
-        let t1992: S = t1990 + t1991;
-        let t1993: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t1962;
-        let t1994: S = t1992 - t1993;
-        let t1995: S = t1994 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t1996: S = <S as ::mpc_runtime::Scalar>::constant(-1.29) * t1962;
-        let t1998: S = t92 * <S as ::mpc_runtime::Scalar>::constant(-0.4513035601764336);
-        let t1999: S = t96 * t1996;
-        let t2000: S = t1998 + t1999;
-        let t2001: S = <S as ::mpc_runtime::Scalar>::constant(0.35000000000000003)
-            * t1965;
-        let t2002: S = t2000 - t2001;
-        let t2003: S = t2002 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t2004: S = <S as ::mpc_runtime::Scalar>::constant(-0.39999999999999986)
-            * t1962;
-        let t2005: S = t118 * t1970;
-        let t2006: S = t94 * t2004;
-        let t2007: S = t2005 + t2006;
-        let t2008: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t2007;
-        let t2010: S = t2008
-            - <S as ::mpc_runtime::Scalar>::constant(0.03323553350136526);
-        let t2011: S = t2010 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t2015: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t1995;
-        let t2016: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t2003;
-        let t2017: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t2011;
-        let t2018: S = t404
-            * <S as ::mpc_runtime::Scalar>::constant(0.001749238605335014);
-        let t2019: S = t137 * t2015;
-        let t2020: S = t132 * t2018;
-        let t2021: S = t2019 + t2020;
-        let t2022: S = t137
-            * <S as ::mpc_runtime::Scalar>::constant(0.001749238605335014);
-        let t2023: S = t139 * t2016;
-        let t2024: S = t134 * t2022;
-        let t2025: S = t2023 + t2024;
-        let t2026: S = t2021 - t2025;
-        let t2027: S = t139 * t2015;
-        let t2028: S = t132 * t2022;
-        let t2029: S = t2027 + t2028;
-        let t2030: S = t137 * t2016;
-        let t2031: S = t134 * t2018;
-        let t2032: S = t2030 + t2031;
-        let t2033: S = t2029 + t2032;
-        let t2034: S = <S as ::mpc_runtime::Scalar>::constant(3.38) * t2003;
-        let t2035: S = t147 * t2017;
-        let t2036: S = t136 * t2034;
-        let t2037: S = t2035 + t2036;
-        let t2038: S = <S as ::mpc_runtime::Scalar>::constant(0.2) * t1995;
-        let t2039: S = t2037 - t2038;
-        let t2040: S = t2039 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t2041: S = <S as ::mpc_runtime::Scalar>::constant(-2.58) * t1995;
-        let t2042: S = t153 * t2017;
-        let t2043: S = t136 * t2041;
-        let t2044: S = t2042 + t2043;
-        let t2045: S = <S as ::mpc_runtime::Scalar>::constant(0.7000000000000001)
-            * t2003;
-        let t2046: S = t2044 - t2045;
-        let t2047: S = t2046 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t2048: S = <S as ::mpc_runtime::Scalar>::constant(-0.7999999999999997)
-            * t1995;
-        let t2049: S = t158 * t2016;
-        let t2050: S = t134 * t2048;
-        let t2051: S = t2049 + t2050;
-        let t2052: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t2051;
-        let t2053: S = <S as ::mpc_runtime::Scalar>::constant(0.19) * t2011;
-        let t2054: S = t2052 - t2053;
-        let t2055: S = t2054 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t2056: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1980;
-        let t2057: S = t2026 + t2056;
-        let t2058: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t2057;
-        let t2059: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t1987;
-        let t2060: S = t2033 + t2059;
-        let t2061: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t2060;
-        let t2064: S = t2017
-            + <S as ::mpc_runtime::Scalar>::constant(0.0712166561646713);
-        let t2065: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t2064;
-        let t2066: S = t1962 + t1995;
-        let t2067: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2066;
-        let t2068: S = t2040 + t2067;
-        let t2069: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t2068;
-        let t2070: S = t1965 + t2003;
-        let t2071: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2070;
-        let t2072: S = t2047 + t2071;
-        let t2073: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t2072;
-        let t2074: S = <S as ::mpc_runtime::Scalar>::constant(0.34984772106700274)
-            + t2011;
-        let t2075: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2074;
-        let t2076: S = <S as ::mpc_runtime::Scalar>::constant(0.3623188405797102)
-            + t2075;
-        let t2077: S = t2055 + t2076;
-        let t2078: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t2077;
+        let t1927: S = S::constant(0.016666666666666666)
+            * (t137 * t1669 + t132 * t1672 - (t139 * t1670 + t134 * t1676)
+                + S::constant(2.0)
+                    * (t58 * S::constant(0.001937984496124031)
+                        + (t97 * S::constant(0.0019304729283095966) - t99 * t1636)))
+            + S::constant(0.016666666666666666)
+                * (t318 * t1879 + t313 * t1884 - (t320 * t1881 + t315 * t1888)
+                    + (t201 * t1725 + t188 * t1734 - (t203 * t1729 + t194 * t1738)
+                        + S::constant(2.0)
+                            * (t240 * t1779 + t235 * t1784
+                                - (t242 * t1781 + t237 * t1788)
+                                + (t279 * t1829 + t274 * t1834
+                                    - (t281 * t1831 + t276 * t1838)))));
+        let t1933: S = S::constant(0.016666666666666666)
+            * (t139 * t1669 + t132 * t1676 + (t137 * t1670 + t134 * t1672)
+                + S::constant(2.0)
+                    * (t60 * S::constant(0.001937984496124031)
+                        + (t99 * S::constant(0.0019304729283095966) + t97 * t1636)))
+            + S::constant(0.016666666666666666)
+                * (t320 * t1879 + t313 * t1888 + (t318 * t1881 + t315 * t1884)
+                    + (t203 * t1725 + t188 * t1738 + (t201 * t1729 + t194 * t1734)
+                        + S::constant(2.0)
+                            * (t242 * t1779 + t235 * t1788
+                                + (t240 * t1781 + t237 * t1784)
+                                + (t281 * t1829 + t274 * t1838
+                                    + (t279 * t1831 + t276 * t1834)))));
+        let t1939: S = t1720
+            + S::constant(0.016666666666666666)
+                * (t1883 + (t1733 + S::constant(2.0) * (t1783 + t1833)));
+        let t1945: S = t1725
+            + S::constant(0.016666666666666666)
+                * ((S::constant(1.0)
+                    + (t328 * t1883 + t317 * (S::constant(33.8) * t1881))
+                    - S::constant(2.0) * t1879) / S::constant(25.8)
+                    + (t1757 + S::constant(2.0) * (t1807 + t1857)));
+        let t1951: S = t1729
+            + S::constant(0.016666666666666666)
+                * ((t334 * t1883 + t317 * (S::constant(-25.8) * t1879)
+                    - S::constant(7.0) * t1881) / S::constant(33.8)
+                    + (t1764 + S::constant(2.0) * (t1814 + t1864)));
+        let t1957: S = t1733
+            + S::constant(0.016666666666666666)
+                * ((t339 * t1881 + t315 * (S::constant(-7.9999999999999964) * t1879)
+                    - S::constant(1.9) * t1883) / S::constant(2.76)
+                    + (t1771 + S::constant(2.0) * (t1821 + t1871)));
+        let t1962: S = t55 * S::constant(0.6123188405797102) / S::constant(25.8);
+        let t1965: S = t53 * S::constant(-0.4673913043478262) / S::constant(33.8);
+        let t1969: S = S::constant(0.05) * t1962;
+        let t1970: S = S::constant(0.05) * t1965;
+        let t1972: S = t397 * S::constant(0.0009057971014492756);
+        let t1976: S = t97 * S::constant(0.0009057971014492756);
+        let t1995: S = (t94 * S::constant(0.5912426486032346)
+            + t96 * (S::constant(1.69) * t1965) - S::constant(0.1) * t1962)
+            / S::constant(25.8);
+        let t2003: S = (t92 * S::constant(-0.4513035601764336)
+            + t96 * (S::constant(-1.29) * t1962)
+            - S::constant(0.35000000000000003) * t1965) / S::constant(33.8);
+        let t2011: S = (S::constant(1.0)
+            + (t118 * t1970 + t94 * (S::constant(-0.39999999999999986) * t1962))
+            - S::constant(0.03323553350136526)) / S::constant(2.76);
+        let t2015: S = S::constant(0.1) * t1995;
+        let t2016: S = S::constant(0.1) * t2003;
+        let t2017: S = S::constant(0.1) * t2011;
+        let t2018: S = t404 * S::constant(0.001749238605335014);
+        let t2022: S = t137 * S::constant(0.001749238605335014);
+        let t2065: S = S::constant(0.016666666666666666)
+            * (t2017 + S::constant(0.0712166561646713));
+        let t2068: S = (t147 * t2017 + t136 * (S::constant(3.38) * t2003)
+            - S::constant(0.2) * t1995) / S::constant(25.8)
+            + S::constant(2.0) * (t1962 + t1995);
+        let t2069: S = S::constant(0.016666666666666666) * t2068;
+        let t2072: S = (t153 * t2017 + t136 * (S::constant(-2.58) * t1995)
+            - S::constant(0.7000000000000001) * t2003) / S::constant(33.8)
+            + S::constant(2.0) * (t1965 + t2003);
+        let t2073: S = S::constant(0.016666666666666666) * t2072;
+        let t2077: S = (S::constant(1.0)
+            + (t158 * t2016 + t134 * (S::constant(-0.7999999999999997) * t1995))
+            - S::constant(0.19) * t2011) / S::constant(2.76)
+            + (S::constant(0.3623188405797102)
+                + S::constant(2.0) * (S::constant(0.34984772106700274) + t2011));
+        let t2078: S = S::constant(0.016666666666666666) * t2077;
         let t2079: S = t419 * t2065;
-        let t2080: S = t201 * t2069;
-        let t2081: S = t188 * t2079;
-        let t2082: S = t2080 + t2081;
         let t2083: S = t201 * t2065;
-        let t2084: S = t203 * t2073;
-        let t2085: S = t194 * t2083;
-        let t2086: S = t2084 + t2085;
-        let t2087: S = t2082 - t2086;
-        let t2088: S = t203 * t2069;
-        let t2089: S = t188 * t2083;
-        let t2090: S = t2088 + t2089;
-        let t2091: S = t201 * t2073;
-        let t2092: S = t194 * t2079;
-        let t2093: S = t2091 + t2092;
-        let t2094: S = t2090 + t2093;
-        let t2095: S = <S as ::mpc_runtime::Scalar>::constant(0.5633333333333332)
-            * t2072;
-        let t2096: S = t211 * t2078;
-        let t2097: S = t200 * t2095;
-        let t2098: S = t2096 + t2097;
-        let t2099: S = <S as ::mpc_runtime::Scalar>::constant(0.03333333333333333)
-            * t2068;
-        let t2100: S = t2098 - t2099;
-        let t2101: S = t2100 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t2102: S = <S as ::mpc_runtime::Scalar>::constant(-0.43) * t2068;
-        let t2103: S = t217 * t2078;
-        let t2104: S = t200 * t2102;
-        let t2105: S = t2103 + t2104;
-        let t2106: S = <S as ::mpc_runtime::Scalar>::constant(0.11666666666666667)
-            * t2072;
-        let t2107: S = t2105 - t2106;
-        let t2108: S = t2107 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t2109: S = <S as ::mpc_runtime::Scalar>::constant(-0.13333333333333328)
-            * t2068;
-        let t2110: S = t222 * t2073;
-        let t2111: S = t194 * t2109;
-        let t2112: S = t2110 + t2111;
-        let t2113: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t2112;
-        let t2114: S = <S as ::mpc_runtime::Scalar>::constant(0.03166666666666666)
-            * t2077;
-        let t2115: S = t2113 - t2114;
-        let t2116: S = t2115 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t2121: S = <S as ::mpc_runtime::Scalar>::constant(0.0008333333333333334)
-            * t2077;
-        let t2122: S = t2065 + t2121;
-        let t2123: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t2101;
-        let t2124: S = t2069 + t2123;
-        let t2125: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t2108;
-        let t2126: S = t2073 + t2125;
-        let t2127: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t2116;
-        let t2128: S = t2078 + t2127;
+        let t2101: S = (t211 * t2078 + t200 * (S::constant(0.5633333333333332) * t2072)
+            - S::constant(0.03333333333333333) * t2068) / S::constant(25.8);
+        let t2108: S = (t217 * t2078 + t200 * (S::constant(-0.43) * t2068)
+            - S::constant(0.11666666666666667) * t2072) / S::constant(33.8);
+        let t2116: S = (S::constant(1.0)
+            + (t222 * t2073 + t194 * (S::constant(-0.13333333333333328) * t2068))
+            - S::constant(0.03166666666666666) * t2077) / S::constant(2.76);
+        let t2122: S = t2065 + S::constant(0.0008333333333333334) * t2077;
+        let t2124: S = t2069 + S::constant(0.05) * t2101;
+        let t2126: S = t2073 + S::constant(0.05) * t2108;
+        let t2128: S = t2078 + S::constant(0.05) * t2116;
         let t2129: S = t428 * t2122;
-        let t2130: S = t240 * t2124;
-        let t2131: S = t235 * t2129;
-        let t2132: S = t2130 + t2131;
         let t2133: S = t240 * t2122;
-        let t2134: S = t242 * t2126;
-        let t2135: S = t237 * t2133;
-        let t2136: S = t2134 + t2135;
-        let t2137: S = t2132 - t2136;
-        let t2138: S = t242 * t2124;
-        let t2139: S = t235 * t2133;
-        let t2140: S = t2138 + t2139;
-        let t2141: S = t240 * t2126;
-        let t2142: S = t237 * t2129;
-        let t2143: S = t2141 + t2142;
-        let t2144: S = t2140 + t2143;
-        let t2145: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t2126;
-        let t2146: S = t250 * t2128;
-        let t2147: S = t239 * t2145;
-        let t2148: S = t2146 + t2147;
-        let t2149: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2124;
-        let t2150: S = t2148 - t2149;
-        let t2151: S = t2150 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t2152: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t2124;
-        let t2153: S = t256 * t2128;
-        let t2154: S = t239 * t2152;
-        let t2155: S = t2153 + t2154;
-        let t2156: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t2126;
-        let t2157: S = t2155 - t2156;
-        let t2158: S = t2157 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t2159: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964)
-            * t2124;
-        let t2160: S = t261 * t2126;
-        let t2161: S = t237 * t2159;
-        let t2162: S = t2160 + t2161;
-        let t2163: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t2162;
-        let t2164: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t2128;
-        let t2165: S = t2163 - t2164;
-        let t2166: S = t2165 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t2171: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t2128;
-        let t2172: S = t2065 + t2171;
-        let t2173: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t2151;
-        let t2174: S = t2069 + t2173;
-        let t2175: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t2158;
-        let t2176: S = t2073 + t2175;
-        let t2177: S = <S as ::mpc_runtime::Scalar>::constant(0.05) * t2166;
-        let t2178: S = t2078 + t2177;
+        let t2151: S = (t250 * t2128 + t239 * (S::constant(33.8) * t2126)
+            - S::constant(2.0) * t2124) / S::constant(25.8);
+        let t2158: S = (t256 * t2128 + t239 * (S::constant(-25.8) * t2124)
+            - S::constant(7.0) * t2126) / S::constant(33.8);
+        let t2166: S = (S::constant(1.0)
+            + (t261 * t2126 + t237 * (S::constant(-7.9999999999999964) * t2124))
+            - S::constant(1.9) * t2128) / S::constant(2.76);
+        let t2172: S = t2065 + S::constant(0.05) * t2128;
+        let t2174: S = t2069 + S::constant(0.05) * t2151;
+        let t2176: S = t2073 + S::constant(0.05) * t2158;
+        let t2178: S = t2078 + S::constant(0.05) * t2166;
         let t2179: S = t437 * t2172;
-        let t2180: S = t279 * t2174;
-        let t2181: S = t274 * t2179;
-        let t2182: S = t2180 + t2181;
         let t2183: S = t279 * t2172;
-        let t2184: S = t281 * t2176;
-        let t2185: S = t276 * t2183;
-        let t2186: S = t2184 + t2185;
-        let t2187: S = t2182 - t2186;
-        let t2188: S = t281 * t2174;
-        let t2189: S = t274 * t2183;
-        let t2190: S = t2188 + t2189;
-        let t2191: S = t279 * t2176;
-        let t2192: S = t276 * t2179;
-        let t2193: S = t2191 + t2192;
-        let t2194: S = t2190 + t2193;
-        let t2195: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t2176;
-        let t2196: S = t289 * t2178;
-        let t2197: S = t278 * t2195;
-        let t2198: S = t2196 + t2197;
-        let t2199: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2174;
-        let t2200: S = t2198 - t2199;
-        let t2201: S = t2200 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t2202: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t2174;
-        let t2203: S = t295 * t2178;
-        let t2204: S = t278 * t2202;
-        let t2205: S = t2203 + t2204;
-        let t2206: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t2176;
-        let t2207: S = t2205 - t2206;
-        let t2208: S = t2207 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t2209: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964)
-            * t2174;
-        let t2210: S = t300 * t2176;
-        let t2211: S = t276 * t2209;
-        let t2212: S = t2210 + t2211;
-        let t2213: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t2212;
-        let t2214: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t2178;
-        let t2215: S = t2213 - t2214;
-        let t2216: S = t2215 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t2221: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t2178;
-        let t2222: S = t2065 + t2221;
-        let t2223: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t2201;
-        let t2224: S = t2069 + t2223;
-        let t2225: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t2208;
-        let t2226: S = t2073 + t2225;
-        let t2227: S = <S as ::mpc_runtime::Scalar>::constant(0.1) * t2216;
-        let t2228: S = t2078 + t2227;
+        let t2201: S = (t289 * t2178 + t278 * (S::constant(33.8) * t2176)
+            - S::constant(2.0) * t2174) / S::constant(25.8);
+        let t2208: S = (t295 * t2178 + t278 * (S::constant(-25.8) * t2174)
+            - S::constant(7.0) * t2176) / S::constant(33.8);
+        let t2216: S = (S::constant(1.0)
+            + (t300 * t2176 + t276 * (S::constant(-7.9999999999999964) * t2174))
+            - S::constant(1.9) * t2178) / S::constant(2.76);
+        let t2222: S = t2065 + S::constant(0.1) * t2178;
+        let t2224: S = t2069 + S::constant(0.1) * t2201;
+        let t2226: S = t2073 + S::constant(0.1) * t2208;
+        let t2228: S = t2078 + S::constant(0.1) * t2216;
         let t2229: S = t446 * t2222;
-        let t2230: S = t318 * t2224;
-        let t2231: S = t313 * t2229;
-        let t2232: S = t2230 + t2231;
         let t2233: S = t318 * t2222;
-        let t2234: S = t320 * t2226;
-        let t2235: S = t315 * t2233;
-        let t2236: S = t2234 + t2235;
-        let t2237: S = t2232 - t2236;
-        let t2238: S = t320 * t2224;
-        let t2239: S = t313 * t2233;
-        let t2240: S = t2238 + t2239;
-        let t2241: S = t318 * t2226;
-        let t2242: S = t315 * t2229;
-        let t2243: S = t2241 + t2242;
-        let t2244: S = t2240 + t2243;
-        let t2245: S = <S as ::mpc_runtime::Scalar>::constant(33.8) * t2226;
-        let t2246: S = t328 * t2228;
-        let t2247: S = t317 * t2245;
-        let t2248: S = t2246 + t2247;
-        let t2249: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2224;
-        let t2250: S = t2248 - t2249;
-        let t2251: S = t2250 / <S as ::mpc_runtime::Scalar>::constant(25.8);
-        let t2252: S = <S as ::mpc_runtime::Scalar>::constant(-25.8) * t2224;
-        let t2253: S = t334 * t2228;
-        let t2254: S = t317 * t2252;
-        let t2255: S = t2253 + t2254;
-        let t2256: S = <S as ::mpc_runtime::Scalar>::constant(7.0) * t2226;
-        let t2257: S = t2255 - t2256;
-        let t2258: S = t2257 / <S as ::mpc_runtime::Scalar>::constant(33.8);
-        let t2259: S = <S as ::mpc_runtime::Scalar>::constant(-7.9999999999999964)
-            * t2224;
-        let t2260: S = t339 * t2226;
-        let t2261: S = t315 * t2259;
-        let t2262: S = t2260 + t2261;
-        let t2263: S = <S as ::mpc_runtime::Scalar>::constant(1.0) + t2262;
-        let t2264: S = <S as ::mpc_runtime::Scalar>::constant(1.9) * t2228;
-        let t2265: S = t2263 - t2264;
-        let t2266: S = t2265 / <S as ::mpc_runtime::Scalar>::constant(2.76);
-        let t2267: S = t2137 + t2187;
-        let t2268: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2267;
-        let t2269: S = t2087 + t2268;
-        let t2270: S = t2237 + t2269;
-        let t2271: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t2270;
-        let t2272: S = t2058 + t2271;
-        let t2273: S = t2144 + t2194;
-        let t2274: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2273;
-        let t2275: S = t2094 + t2274;
-        let t2276: S = t2244 + t2275;
-        let t2277: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t2276;
-        let t2278: S = t2061 + t2277;
-        let t2279: S = t2128 + t2178;
-        let t2280: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2279;
-        let t2281: S = t2078 + t2280;
-        let t2282: S = t2228 + t2281;
-        let t2283: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t2282;
-        let t2284: S = t2065 + t2283;
-        let t2285: S = t2151 + t2201;
-        let t2286: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2285;
-        let t2287: S = t2101 + t2286;
-        let t2288: S = t2251 + t2287;
-        let t2289: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t2288;
-        let t2290: S = t2069 + t2289;
-        let t2291: S = t2158 + t2208;
-        let t2292: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2291;
-        let t2293: S = t2108 + t2292;
-        let t2294: S = t2258 + t2293;
-        let t2295: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t2294;
-        let t2296: S = t2073 + t2295;
-        let t2297: S = t2166 + t2216;
-        let t2298: S = <S as ::mpc_runtime::Scalar>::constant(2.0) * t2297;
-        let t2299: S = t2116 + t2298;
-        let t2300: S = t2266 + t2299;
-        let t2301: S = <S as ::mpc_runtime::Scalar>::constant(0.016666666666666666)
-            * t2300;
-        let t2302: S = t2078 + t2301;
+        let t2272: S = S::constant(0.016666666666666666)
+            * (t137 * t2015 + t132 * t2018 - (t139 * t2016 + t134 * t2022)
+                + S::constant(2.0)
+                    * (t97 * t1969 + t92 * t1972 - (t99 * t1970 + t94 * t1976)))
+            + S::constant(0.016666666666666666)
+                * (t318 * t2224 + t313 * t2229 - (t320 * t2226 + t315 * t2233)
+                    + (t201 * t2069 + t188 * t2079 - (t203 * t2073 + t194 * t2083)
+                        + S::constant(2.0)
+                            * (t240 * t2124 + t235 * t2129
+                                - (t242 * t2126 + t237 * t2133)
+                                + (t279 * t2174 + t274 * t2179
+                                    - (t281 * t2176 + t276 * t2183)))));
+        let t2278: S = S::constant(0.016666666666666666)
+            * (t139 * t2015 + t132 * t2022 + (t137 * t2016 + t134 * t2018)
+                + S::constant(2.0)
+                    * (t99 * t1969 + t92 * t1976 + (t97 * t1970 + t94 * t1972)))
+            + S::constant(0.016666666666666666)
+                * (t320 * t2224 + t313 * t2233 + (t318 * t2226 + t315 * t2229)
+                    + (t203 * t2069 + t188 * t2083 + (t201 * t2073 + t194 * t2079)
+                        + S::constant(2.0)
+                            * (t242 * t2124 + t235 * t2133
+                                + (t240 * t2126 + t237 * t2129)
+                                + (t281 * t2174 + t274 * t2183
+                                    + (t279 * t2176 + t276 * t2179)))));
+        let t2284: S = t2065
+            + S::constant(0.016666666666666666)
+                * (t2228 + (t2078 + S::constant(2.0) * (t2128 + t2178)));
+        let t2290: S = t2069
+            + S::constant(0.016666666666666666)
+                * ((t328 * t2228 + t317 * (S::constant(33.8) * t2226)
+                    - S::constant(2.0) * t2224) / S::constant(25.8)
+                    + (t2101 + S::constant(2.0) * (t2151 + t2201)));
+        let t2296: S = t2073
+            + S::constant(0.016666666666666666)
+                * ((t334 * t2228 + t317 * (S::constant(-25.8) * t2224)
+                    - S::constant(7.0) * t2226) / S::constant(33.8)
+                    + (t2108 + S::constant(2.0) * (t2158 + t2208)));
+        let t2302: S = t2078
+            + S::constant(0.016666666666666666)
+                * ((S::constant(1.0)
+                    + (t339 * t2226 + t315 * (S::constant(-7.9999999999999964) * t2224))
+                    - S::constant(1.9) * t2228) / S::constant(2.76)
+                    + (t2116 + S::constant(2.0) * (t2166 + t2216)));
         (
             [t350, t356, t362, t368, t374, t380],
             [
@@ -2912,9 +1233,9 @@ impl Vessel {
         x: &[S; 6usize],
         p: &[S; 2usize],
     ) -> ([S; 3usize], [S; 0usize]) {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t5: S = x[5usize];
+        let t0: S = x[0];
+        let t1: S = x[1];
+        let t5: S = x[5];
         ([t0, t1, t5], [])
     }
     /// The observed quantities alone (what the objective needs).
@@ -2924,9 +1245,9 @@ impl Vessel {
         x: &[S; 6usize],
         p: &[S; 2usize],
     ) -> [S; 3usize] {
-        let t0: S = x[0usize];
-        let t1: S = x[1usize];
-        let t5: S = x[5usize];
+        let t0: S = x[0];
+        let t1: S = x[1];
+        let t5: S = x[5];
         [t0, t1, t5]
     }
 }
@@ -3034,17 +1355,17 @@ for VesselKernels<T> {
     fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 56usize, 50usize>) {
         for k in 0..25usize {
             let (v, r) = (6usize + 0usize + k, 0usize + k);
-            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(2.0);
-            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(100.0);
+            qp.h[v][v] = T::constant(2.0);
+            qp.g[v] = T::constant(100.0);
             qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(1.0);
+            qp.a[r][v] = T::constant(1.0);
         }
         for k in 0..25usize {
             let (v, r) = (6usize + 25usize + k, 25usize + k);
-            qp.h[v][v] = <T as ::mpc_runtime::Scalar>::constant(2.0);
-            qp.g[v] = <T as ::mpc_runtime::Scalar>::constant(100.0);
+            qp.h[v][v] = T::constant(2.0);
+            qp.g[v] = T::constant(100.0);
             qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            qp.a[r][v] = <T as ::mpc_runtime::Scalar>::constant(-1.0);
+            qp.a[r][v] = T::constant(-1.0);
         }
     }
     fn check(
@@ -3096,20 +1417,16 @@ for VesselKernels<T> {
             finite_model = finite_model & finite(&next) & finite(&obs)
                 & finite(&obs_jac);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
-            let v = <T as ::mpc_runtime::Scalar>::constant(-0.3) - obs[2usize];
+            cost += T::constant(10.0) * e * e;
+            let v = T::constant(-0.3) - obs[2usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
             }
-            let v = obs[2usize] - <T as ::mpc_runtime::Scalar>::constant(0.3);
+            let v = obs[2usize] - T::constant(0.3);
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
             }
             self.obs[k] = obs;
             self.obs_jac[k] = obs_jac;
@@ -3119,17 +1436,13 @@ for VesselKernels<T> {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.001) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.001) * e * e + T::constant(0.0) * d * d;
         }
         for j in 0..3usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
         }
         if !finite_model {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -3146,28 +1459,14 @@ for VesselKernels<T> {
         let uref = reference.input.to_array();
         let uprev = reference.previous_input.to_array();
         {
-            let c0: T = moves[0usize][0usize];
-            let c1: T = moves[0usize][1usize];
-            let c2: T = moves[1usize][0usize];
-            let c3: T = moves[1usize][1usize];
-            let c4: T = moves[2usize][0usize];
-            let c5: T = moves[2usize][1usize];
-            let c6: T = uref[0usize];
-            let c7: T = uref[1usize];
-            let c13: T = c6 * <T as ::mpc_runtime::Scalar>::constant(-0.002);
-            let c16: T = c7 * <T as ::mpc_runtime::Scalar>::constant(-0.02);
-            let c17: T = c0 * <T as ::mpc_runtime::Scalar>::constant(0.002);
-            let c18: T = c13 + c17;
-            let c19: T = c1 * <T as ::mpc_runtime::Scalar>::constant(0.02);
-            let c20: T = c16 + c19;
-            let c21: T = c2 * <T as ::mpc_runtime::Scalar>::constant(0.002);
-            let c22: T = c13 + c21;
-            let c23: T = c3 * <T as ::mpc_runtime::Scalar>::constant(0.02);
-            let c24: T = c16 + c23;
-            let c25: T = c4 * <T as ::mpc_runtime::Scalar>::constant(0.002);
-            let c26: T = c13 + c25;
-            let c27: T = c5 * <T as ::mpc_runtime::Scalar>::constant(0.02);
-            let c28: T = c16 + c27;
+            let c13: T = uref[0] * T::constant(-0.002);
+            let c16: T = uref[1] * T::constant(-0.02);
+            let c18: T = c13 + moves[0][0] * T::constant(0.002);
+            let c20: T = c16 + moves[0][1] * T::constant(0.02);
+            let c22: T = c13 + moves[1][0] * T::constant(0.002);
+            let c24: T = c16 + moves[1][1] * T::constant(0.02);
+            let c26: T = c13 + moves[2][0] * T::constant(0.002);
+            let c28: T = c16 + moves[2][1] * T::constant(0.02);
             self.gsum[0usize] = c18;
             self.gsum[1usize] = c20;
             self.gsum[2usize] = c22;
@@ -3175,579 +1474,193 @@ for VesselKernels<T> {
             self.gsum[4usize] = c26;
             self.gsum[5usize] = c28;
         }
-        self.hsum[0usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.002);
-        self.hsum[1usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[1usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.02);
-        self.hsum[2usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[2usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[2usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.002);
-        self.hsum[3usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[3usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[3usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[3usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.02);
-        self.hsum[4usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[4usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[4usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[4usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[4usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.002);
-        self.hsum[5usize][0usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[5usize][1usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[5usize][2usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[5usize][3usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[5usize][4usize] = <T as ::mpc_runtime::Scalar>::constant(0.0);
-        self.hsum[5usize][5usize] = <T as ::mpc_runtime::Scalar>::constant(0.02);
+        self.hsum[0usize][0usize] = T::constant(0.002);
+        self.hsum[1usize][0usize] = T::constant(0.0);
+        self.hsum[1usize][1usize] = T::constant(0.02);
+        self.hsum[2usize][0usize] = T::constant(0.0);
+        self.hsum[2usize][1usize] = T::constant(0.0);
+        self.hsum[2usize][2usize] = T::constant(0.002);
+        self.hsum[3usize][0usize] = T::constant(0.0);
+        self.hsum[3usize][1usize] = T::constant(0.0);
+        self.hsum[3usize][2usize] = T::constant(0.0);
+        self.hsum[3usize][3usize] = T::constant(0.02);
+        self.hsum[4usize][0usize] = T::constant(0.0);
+        self.hsum[4usize][1usize] = T::constant(0.0);
+        self.hsum[4usize][2usize] = T::constant(0.0);
+        self.hsum[4usize][3usize] = T::constant(0.0);
+        self.hsum[4usize][4usize] = T::constant(0.002);
+        self.hsum[5usize][0usize] = T::constant(0.0);
+        self.hsum[5usize][1usize] = T::constant(0.0);
+        self.hsum[5usize][2usize] = T::constant(0.0);
+        self.hsum[5usize][3usize] = T::constant(0.0);
+        self.hsum[5usize][4usize] = T::constant(0.0);
+        self.hsum[5usize][5usize] = T::constant(0.02);
         self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize];
         for k in 0..24usize {
             {
-                let c0: T = moves[0usize][0usize];
-                let c1: T = moves[0usize][1usize];
-                let c2: T = moves[1usize][0usize];
-                let c3: T = moves[1usize][1usize];
-                let c4: T = moves[2usize][0usize];
-                let c5: T = moves[2usize][1usize];
-                let c7: T = self.sens[0usize][0usize];
-                let c8: T = self.sens[0usize][1usize];
-                let c9: T = self.sens[0usize][2usize];
-                let c10: T = self.sens[0usize][3usize];
-                let c11: T = self.sens[0usize][4usize];
-                let c12: T = self.sens[0usize][5usize];
-                let c13: T = self.sens[1usize][0usize];
-                let c14: T = self.sens[1usize][1usize];
-                let c15: T = self.sens[1usize][2usize];
-                let c16: T = self.sens[1usize][3usize];
-                let c17: T = self.sens[1usize][4usize];
-                let c18: T = self.sens[1usize][5usize];
-                let c19: T = self.sens[2usize][0usize];
-                let c20: T = self.sens[2usize][1usize];
-                let c21: T = self.sens[2usize][2usize];
-                let c22: T = self.sens[2usize][3usize];
-                let c23: T = self.sens[2usize][4usize];
-                let c24: T = self.sens[2usize][5usize];
-                let c25: T = self.sens[3usize][0usize];
-                let c26: T = self.sens[3usize][1usize];
-                let c27: T = self.sens[3usize][2usize];
-                let c28: T = self.sens[3usize][3usize];
-                let c29: T = self.sens[3usize][4usize];
-                let c30: T = self.sens[3usize][5usize];
-                let c31: T = self.sens[4usize][0usize];
-                let c32: T = self.sens[4usize][1usize];
-                let c33: T = self.sens[4usize][2usize];
-                let c34: T = self.sens[4usize][3usize];
-                let c35: T = self.sens[4usize][4usize];
-                let c36: T = self.sens[4usize][5usize];
-                let c37: T = self.sens[5usize][0usize];
-                let c38: T = self.sens[5usize][1usize];
-                let c39: T = self.sens[5usize][2usize];
-                let c40: T = self.sens[5usize][3usize];
-                let c41: T = self.sens[5usize][4usize];
-                let c42: T = self.sens[5usize][5usize];
-                let c43: T = self.hsum[0usize][0usize];
-                let c44: T = self.hsum[1usize][0usize];
-                let c45: T = self.hsum[1usize][1usize];
-                let c46: T = self.hsum[2usize][0usize];
-                let c47: T = self.hsum[2usize][1usize];
-                let c48: T = self.hsum[2usize][2usize];
-                let c49: T = self.hsum[3usize][0usize];
-                let c50: T = self.hsum[3usize][1usize];
-                let c51: T = self.hsum[3usize][2usize];
-                let c52: T = self.hsum[3usize][3usize];
-                let c53: T = self.hsum[4usize][0usize];
-                let c54: T = self.hsum[4usize][1usize];
-                let c55: T = self.hsum[4usize][2usize];
-                let c56: T = self.hsum[4usize][3usize];
-                let c57: T = self.hsum[4usize][4usize];
-                let c58: T = self.hsum[5usize][0usize];
-                let c59: T = self.hsum[5usize][1usize];
-                let c60: T = self.hsum[5usize][2usize];
-                let c61: T = self.hsum[5usize][3usize];
-                let c62: T = self.hsum[5usize][4usize];
-                let c63: T = self.hsum[5usize][5usize];
-                let c64: T = self.gsum[0usize];
-                let c65: T = self.gsum[1usize];
-                let c66: T = self.gsum[2usize];
-                let c67: T = self.gsum[3usize];
-                let c68: T = self.gsum[4usize];
-                let c69: T = self.gsum[5usize];
-                let c70: T = if k.min(2usize) == 0usize {
+                let c19: T = self.sens[2][0];
+                let c20: T = self.sens[2][1];
+                let c21: T = self.sens[2][2];
+                let c22: T = self.sens[2][3];
+                let c23: T = self.sens[2][4];
+                let c24: T = self.sens[2][5];
+                let c25: T = self.sens[3][0];
+                let c26: T = self.sens[3][1];
+                let c27: T = self.sens[3][2];
+                let c28: T = self.sens[3][3];
+                let c29: T = self.sens[3][4];
+                let c30: T = self.sens[3][5];
+                let c31: T = self.sens[4][0];
+                let c32: T = self.sens[4][1];
+                let c33: T = self.sens[4][2];
+                let c34: T = self.sens[4][3];
+                let c35: T = self.sens[4][4];
+                let c36: T = self.sens[4][5];
+                let c37: T = self.sens[5][0];
+                let c38: T = self.sens[5][1];
+                let c39: T = self.sens[5][2];
+                let c40: T = self.sens[5][3];
+                let c41: T = self.sens[5][4];
+                let c42: T = self.sens[5][5];
+                let c70: T = if k.min(2) == 0 {
                     <T as ::mpc_runtime::Real>::ONE
                 } else {
                     <T as ::mpc_runtime::Real>::ZERO
                 };
-                let c71: T = if k.min(2usize) == 1usize {
+                let c71: T = if k.min(2) == 1 {
                     <T as ::mpc_runtime::Real>::ONE
                 } else {
                     <T as ::mpc_runtime::Real>::ZERO
                 };
-                let c72: T = if k.min(2usize) == 2usize {
+                let c72: T = if k.min(2) == 2 {
                     <T as ::mpc_runtime::Real>::ONE
                 } else {
                     <T as ::mpc_runtime::Real>::ZERO
                 };
-                let c74: T = self.jac[k][0usize];
-                let c75: T = self.jac[k][1usize];
-                let c76: T = self.jac[k][2usize];
-                let c77: T = self.jac[k][3usize];
-                let c78: T = self.jac[k][4usize];
-                let c79: T = self.jac[k][5usize];
-                let c80: T = self.jac[k][6usize];
-                let c81: T = self.jac[k][7usize];
-                let c82: T = self.jac[k][8usize];
-                let c83: T = self.jac[k][9usize];
-                let c84: T = self.jac[k][10usize];
-                let c85: T = self.jac[k][11usize];
-                let c86: T = self.jac[k][12usize];
-                let c87: T = self.jac[k][13usize];
-                let c88: T = self.jac[k][14usize];
-                let c89: T = self.jac[k][15usize];
-                let c90: T = self.jac[k][16usize];
-                let c91: T = self.jac[k][17usize];
-                let c92: T = self.jac[k][18usize];
-                let c93: T = self.jac[k][19usize];
-                let c94: T = self.jac[k][20usize];
-                let c95: T = self.jac[k][21usize];
-                let c96: T = self.jac[k][22usize];
-                let c97: T = self.jac[k][23usize];
-                let c98: T = self.jac[k][24usize];
-                let c99: T = self.jac[k][25usize];
-                let c100: T = self.jac[k][26usize];
-                let c101: T = self.jac[k][27usize];
-                let c102: T = self.jac[k][28usize];
-                let c103: T = self.jac[k][29usize];
-                let c104: T = self.jac[k][30usize];
-                let c105: T = self.jac[k][31usize];
-                let c106: T = self.obs[k][0usize];
-                let c107: T = self.obs[k][1usize];
-                let c108: T = self.obs[k][2usize];
-                let c109: T = reference.track[k][0usize];
-                let c110: T = reference.track[k][1usize];
-                let c111: T = c19 * c74;
-                let c112: T = c7 + c111;
-                let c113: T = c25 * c75;
-                let c114: T = c112 + c113;
-                let c115: T = c31 * c76;
-                let c116: T = c114 + c115;
-                let c117: T = c37 * c77;
-                let c118: T = c116 + c117;
-                let c119: T = c70 * c94;
-                let c120: T = c118 + c119;
-                let c121: T = c20 * c74;
-                let c122: T = c8 + c121;
-                let c123: T = c26 * c75;
-                let c124: T = c122 + c123;
-                let c125: T = c32 * c76;
-                let c126: T = c124 + c125;
-                let c127: T = c38 * c77;
-                let c128: T = c126 + c127;
-                let c129: T = c70 * c95;
-                let c130: T = c128 + c129;
-                let c131: T = c21 * c74;
-                let c132: T = c9 + c131;
-                let c133: T = c27 * c75;
-                let c134: T = c132 + c133;
-                let c135: T = c33 * c76;
-                let c136: T = c134 + c135;
-                let c137: T = c39 * c77;
-                let c138: T = c136 + c137;
-                let c139: T = c71 * c94;
-                let c140: T = c138 + c139;
-                let c141: T = c22 * c74;
-                let c142: T = c10 + c141;
-                let c143: T = c28 * c75;
-                let c144: T = c142 + c143;
-                let c145: T = c34 * c76;
-                let c146: T = c144 + c145;
-                let c147: T = c40 * c77;
-                let c148: T = c146 + c147;
-                let c149: T = c71 * c95;
-                let c150: T = c148 + c149;
-                let c151: T = c23 * c74;
-                let c152: T = c11 + c151;
-                let c153: T = c29 * c75;
-                let c154: T = c152 + c153;
-                let c155: T = c35 * c76;
-                let c156: T = c154 + c155;
-                let c157: T = c41 * c77;
-                let c158: T = c156 + c157;
-                let c159: T = c72 * c94;
-                let c160: T = c158 + c159;
-                let c161: T = c24 * c74;
-                let c162: T = c12 + c161;
-                let c163: T = c30 * c75;
-                let c164: T = c162 + c163;
-                let c165: T = c36 * c76;
-                let c166: T = c164 + c165;
-                let c167: T = c42 * c77;
-                let c168: T = c166 + c167;
-                let c169: T = c72 * c95;
-                let c170: T = c168 + c169;
-                let c171: T = c19 * c78;
-                let c172: T = c13 + c171;
-                let c173: T = c25 * c79;
-                let c174: T = c172 + c173;
-                let c175: T = c31 * c80;
-                let c176: T = c174 + c175;
-                let c177: T = c37 * c81;
-                let c178: T = c176 + c177;
-                let c179: T = c70 * c96;
-                let c180: T = c178 + c179;
-                let c181: T = c20 * c78;
-                let c182: T = c14 + c181;
-                let c183: T = c26 * c79;
-                let c184: T = c182 + c183;
-                let c185: T = c32 * c80;
-                let c186: T = c184 + c185;
-                let c187: T = c38 * c81;
-                let c188: T = c186 + c187;
-                let c189: T = c70 * c97;
-                let c190: T = c188 + c189;
-                let c191: T = c21 * c78;
-                let c192: T = c15 + c191;
-                let c193: T = c27 * c79;
-                let c194: T = c192 + c193;
-                let c195: T = c33 * c80;
-                let c196: T = c194 + c195;
-                let c197: T = c39 * c81;
-                let c198: T = c196 + c197;
-                let c199: T = c71 * c96;
-                let c200: T = c198 + c199;
-                let c201: T = c22 * c78;
-                let c202: T = c16 + c201;
-                let c203: T = c28 * c79;
-                let c204: T = c202 + c203;
-                let c205: T = c34 * c80;
-                let c206: T = c204 + c205;
-                let c207: T = c40 * c81;
-                let c208: T = c206 + c207;
-                let c209: T = c71 * c97;
-                let c210: T = c208 + c209;
-                let c211: T = c23 * c78;
-                let c212: T = c17 + c211;
-                let c213: T = c29 * c79;
-                let c214: T = c212 + c213;
-                let c215: T = c35 * c80;
-                let c216: T = c214 + c215;
-                let c217: T = c41 * c81;
-                let c218: T = c216 + c217;
-                let c219: T = c72 * c96;
-                let c220: T = c218 + c219;
-                let c221: T = c24 * c78;
-                let c222: T = c18 + c221;
-                let c223: T = c30 * c79;
-                let c224: T = c222 + c223;
-                let c225: T = c36 * c80;
-                let c226: T = c224 + c225;
-                let c227: T = c42 * c81;
-                let c228: T = c226 + c227;
-                let c229: T = c72 * c97;
-                let c230: T = c228 + c229;
-                let c231: T = c25 * c82;
-                let c232: T = c19 + c231;
-                let c233: T = c31 * c83;
-                let c234: T = c232 + c233;
-                let c235: T = c37 * c84;
-                let c236: T = c234 + c235;
-                let c237: T = c70 * c98;
-                let c238: T = c236 + c237;
-                let c239: T = c26 * c82;
-                let c240: T = c20 + c239;
-                let c241: T = c32 * c83;
-                let c242: T = c240 + c241;
-                let c243: T = c38 * c84;
-                let c244: T = c242 + c243;
-                let c245: T = c70 * c99;
-                let c246: T = c244 + c245;
-                let c247: T = c27 * c82;
-                let c248: T = c21 + c247;
-                let c249: T = c33 * c83;
-                let c250: T = c248 + c249;
-                let c251: T = c39 * c84;
-                let c252: T = c250 + c251;
-                let c253: T = c71 * c98;
-                let c254: T = c252 + c253;
-                let c255: T = c28 * c82;
-                let c256: T = c22 + c255;
-                let c257: T = c34 * c83;
-                let c258: T = c256 + c257;
-                let c259: T = c40 * c84;
-                let c260: T = c258 + c259;
-                let c261: T = c71 * c99;
-                let c262: T = c260 + c261;
-                let c263: T = c29 * c82;
-                let c264: T = c23 + c263;
-                let c265: T = c35 * c83;
-                let c266: T = c264 + c265;
-                let c267: T = c41 * c84;
-                let c268: T = c266 + c267;
-                let c269: T = c72 * c98;
-                let c270: T = c268 + c269;
-                let c271: T = c30 * c82;
-                let c272: T = c24 + c271;
-                let c273: T = c36 * c83;
-                let c274: T = c272 + c273;
-                let c275: T = c42 * c84;
-                let c276: T = c274 + c275;
-                let c277: T = c72 * c99;
-                let c278: T = c276 + c277;
-                let c279: T = c25 * c85;
-                let c280: T = c31 * c86;
-                let c281: T = c279 + c280;
-                let c282: T = c37 * c87;
-                let c283: T = c281 + c282;
-                let c284: T = c70 * c100;
-                let c285: T = c283 + c284;
-                let c286: T = c26 * c85;
-                let c287: T = c32 * c86;
-                let c288: T = c286 + c287;
-                let c289: T = c38 * c87;
-                let c290: T = c288 + c289;
-                let c291: T = c70 * c101;
-                let c292: T = c290 + c291;
-                let c293: T = c27 * c85;
-                let c294: T = c33 * c86;
-                let c295: T = c293 + c294;
-                let c296: T = c39 * c87;
-                let c297: T = c295 + c296;
-                let c298: T = c71 * c100;
-                let c299: T = c297 + c298;
-                let c300: T = c28 * c85;
-                let c301: T = c34 * c86;
-                let c302: T = c300 + c301;
-                let c303: T = c40 * c87;
-                let c304: T = c302 + c303;
-                let c305: T = c71 * c101;
-                let c306: T = c304 + c305;
-                let c307: T = c29 * c85;
-                let c308: T = c35 * c86;
-                let c309: T = c307 + c308;
-                let c310: T = c41 * c87;
-                let c311: T = c309 + c310;
-                let c312: T = c72 * c100;
-                let c313: T = c311 + c312;
-                let c314: T = c30 * c85;
-                let c315: T = c36 * c86;
-                let c316: T = c314 + c315;
-                let c317: T = c42 * c87;
-                let c318: T = c316 + c317;
-                let c319: T = c72 * c101;
-                let c320: T = c318 + c319;
-                let c321: T = c25 * c88;
-                let c322: T = c31 * c89;
-                let c323: T = c321 + c322;
-                let c324: T = c37 * c90;
-                let c325: T = c323 + c324;
-                let c326: T = c70 * c102;
-                let c327: T = c325 + c326;
-                let c328: T = c26 * c88;
-                let c329: T = c32 * c89;
-                let c330: T = c328 + c329;
-                let c331: T = c38 * c90;
-                let c332: T = c330 + c331;
-                let c333: T = c70 * c103;
-                let c334: T = c332 + c333;
-                let c335: T = c27 * c88;
-                let c336: T = c33 * c89;
-                let c337: T = c335 + c336;
-                let c338: T = c39 * c90;
-                let c339: T = c337 + c338;
-                let c340: T = c71 * c102;
-                let c341: T = c339 + c340;
-                let c342: T = c28 * c88;
-                let c343: T = c34 * c89;
-                let c344: T = c342 + c343;
-                let c345: T = c40 * c90;
-                let c346: T = c344 + c345;
-                let c347: T = c71 * c103;
-                let c348: T = c346 + c347;
-                let c349: T = c29 * c88;
-                let c350: T = c35 * c89;
-                let c351: T = c349 + c350;
-                let c352: T = c41 * c90;
-                let c353: T = c351 + c352;
-                let c354: T = c72 * c102;
-                let c355: T = c353 + c354;
-                let c356: T = c30 * c88;
-                let c357: T = c36 * c89;
-                let c358: T = c356 + c357;
-                let c359: T = c42 * c90;
-                let c360: T = c358 + c359;
-                let c361: T = c72 * c103;
-                let c362: T = c360 + c361;
-                let c363: T = c25 * c91;
-                let c364: T = c31 * c92;
-                let c365: T = c363 + c364;
-                let c366: T = c37 * c93;
-                let c367: T = c365 + c366;
-                let c368: T = c70 * c104;
-                let c369: T = c367 + c368;
-                let c370: T = c26 * c91;
-                let c371: T = c32 * c92;
-                let c372: T = c370 + c371;
-                let c373: T = c38 * c93;
-                let c374: T = c372 + c373;
-                let c375: T = c70 * c105;
-                let c376: T = c374 + c375;
-                let c377: T = c27 * c91;
-                let c378: T = c33 * c92;
-                let c379: T = c377 + c378;
-                let c380: T = c39 * c93;
-                let c381: T = c379 + c380;
-                let c382: T = c71 * c104;
-                let c383: T = c381 + c382;
-                let c384: T = c28 * c91;
-                let c385: T = c34 * c92;
-                let c386: T = c384 + c385;
-                let c387: T = c40 * c93;
-                let c388: T = c386 + c387;
-                let c389: T = c71 * c105;
-                let c390: T = c388 + c389;
-                let c391: T = c29 * c91;
-                let c392: T = c35 * c92;
-                let c393: T = c391 + c392;
-                let c394: T = c41 * c93;
-                let c395: T = c393 + c394;
-                let c396: T = c72 * c104;
-                let c397: T = c395 + c396;
-                let c398: T = c30 * c91;
-                let c399: T = c36 * c92;
-                let c400: T = c398 + c399;
-                let c401: T = c42 * c93;
-                let c402: T = c400 + c401;
-                let c403: T = c72 * c105;
-                let c404: T = c402 + c403;
-                let c429: T = c0 * c369;
-                let c430: T = c108 - c429;
-                let c431: T = c1 * c376;
-                let c432: T = c430 - c431;
-                let c433: T = c2 * c383;
-                let c434: T = c432 - c433;
-                let c435: T = c3 * c390;
-                let c436: T = c434 - c435;
-                let c437: T = c4 * c397;
-                let c438: T = c436 - c437;
-                let c439: T = c5 * c404;
-                let c440: T = c438 - c439;
-                let c441: T = c106 - c109;
-                let c443: T = c120 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c444: T = c441 * c443;
-                let c445: T = c64 + c444;
-                let c446: T = c120 * c443;
-                let c447: T = c43 + c446;
-                let c448: T = c130 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c449: T = c441 * c448;
-                let c450: T = c65 + c449;
-                let c451: T = c120 * c448;
-                let c452: T = c44 + c451;
-                let c453: T = c130 * c448;
-                let c454: T = c45 + c453;
-                let c455: T = c140 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c456: T = c441 * c455;
-                let c457: T = c66 + c456;
-                let c458: T = c120 * c455;
-                let c459: T = c46 + c458;
-                let c460: T = c130 * c455;
-                let c461: T = c47 + c460;
-                let c462: T = c140 * c455;
-                let c463: T = c48 + c462;
-                let c464: T = c150 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c465: T = c441 * c464;
-                let c466: T = c67 + c465;
-                let c467: T = c120 * c464;
-                let c468: T = c49 + c467;
-                let c469: T = c130 * c464;
-                let c470: T = c50 + c469;
-                let c471: T = c140 * c464;
-                let c472: T = c51 + c471;
-                let c473: T = c150 * c464;
-                let c474: T = c52 + c473;
-                let c475: T = c160 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c476: T = c441 * c475;
-                let c477: T = c68 + c476;
-                let c478: T = c120 * c475;
-                let c479: T = c53 + c478;
-                let c480: T = c130 * c475;
-                let c481: T = c54 + c480;
-                let c482: T = c140 * c475;
-                let c483: T = c55 + c482;
-                let c484: T = c150 * c475;
-                let c485: T = c56 + c484;
-                let c486: T = c160 * c475;
-                let c487: T = c57 + c486;
-                let c488: T = c170 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c489: T = c441 * c488;
-                let c490: T = c69 + c489;
-                let c491: T = c120 * c488;
-                let c492: T = c58 + c491;
-                let c493: T = c130 * c488;
-                let c494: T = c59 + c493;
-                let c495: T = c140 * c488;
-                let c496: T = c60 + c495;
-                let c497: T = c150 * c488;
-                let c498: T = c61 + c497;
-                let c499: T = c160 * c488;
-                let c500: T = c62 + c499;
-                let c501: T = c170 * c488;
-                let c502: T = c63 + c501;
-                let c503: T = c107 - c110;
-                let c504: T = c180 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c505: T = c503 * c504;
-                let c506: T = c445 + c505;
-                let c507: T = c180 * c504;
-                let c508: T = c447 + c507;
-                let c509: T = c190 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c510: T = c503 * c509;
-                let c511: T = c450 + c510;
-                let c512: T = c180 * c509;
-                let c513: T = c452 + c512;
-                let c514: T = c190 * c509;
-                let c515: T = c454 + c514;
-                let c516: T = c200 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c517: T = c503 * c516;
-                let c518: T = c457 + c517;
-                let c519: T = c180 * c516;
-                let c520: T = c459 + c519;
-                let c521: T = c190 * c516;
-                let c522: T = c461 + c521;
-                let c523: T = c200 * c516;
-                let c524: T = c463 + c523;
-                let c525: T = c210 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c526: T = c503 * c525;
-                let c527: T = c466 + c526;
-                let c528: T = c180 * c525;
-                let c529: T = c468 + c528;
-                let c530: T = c190 * c525;
-                let c531: T = c470 + c530;
-                let c532: T = c200 * c525;
-                let c533: T = c472 + c532;
-                let c534: T = c210 * c525;
-                let c535: T = c474 + c534;
-                let c536: T = c220 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c537: T = c503 * c536;
-                let c538: T = c477 + c537;
-                let c539: T = c180 * c536;
-                let c540: T = c479 + c539;
-                let c541: T = c190 * c536;
-                let c542: T = c481 + c541;
-                let c543: T = c200 * c536;
-                let c544: T = c483 + c543;
-                let c545: T = c210 * c536;
-                let c546: T = c485 + c545;
-                let c547: T = c220 * c536;
-                let c548: T = c487 + c547;
-                let c549: T = c230 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                let c550: T = c503 * c549;
-                let c551: T = c490 + c550;
-                let c552: T = c180 * c549;
-                let c553: T = c492 + c552;
-                let c554: T = c190 * c549;
-                let c555: T = c494 + c554;
-                let c556: T = c200 * c549;
-                let c557: T = c496 + c556;
-                let c558: T = c210 * c549;
-                let c559: T = c498 + c558;
-                let c560: T = c220 * c549;
-                let c561: T = c500 + c560;
-                let c562: T = c230 * c549;
-                let c563: T = c502 + c562;
+                let c74: T = self.jac[k][0];
+                let c75: T = self.jac[k][1];
+                let c76: T = self.jac[k][2];
+                let c77: T = self.jac[k][3];
+                let c78: T = self.jac[k][4];
+                let c79: T = self.jac[k][5];
+                let c80: T = self.jac[k][6];
+                let c81: T = self.jac[k][7];
+                let c82: T = self.jac[k][8];
+                let c83: T = self.jac[k][9];
+                let c84: T = self.jac[k][10];
+                let c85: T = self.jac[k][11];
+                let c86: T = self.jac[k][12];
+                let c87: T = self.jac[k][13];
+                let c88: T = self.jac[k][14];
+                let c89: T = self.jac[k][15];
+                let c90: T = self.jac[k][16];
+                let c91: T = self.jac[k][17];
+                let c92: T = self.jac[k][18];
+                let c93: T = self.jac[k][19];
+                let c94: T = self.jac[k][20];
+                let c95: T = self.jac[k][21];
+                let c96: T = self.jac[k][22];
+                let c97: T = self.jac[k][23];
+                let c98: T = self.jac[k][24];
+                let c99: T = self.jac[k][25];
+                let c100: T = self.jac[k][26];
+                let c101: T = self.jac[k][27];
+                let c102: T = self.jac[k][28];
+                let c103: T = self.jac[k][29];
+                let c104: T = self.jac[k][30];
+                let c105: T = self.jac[k][31];
+                let c120: T = self.sens[0][0] + c19 * c74 + c25 * c75 + c31 * c76
+                    + c37 * c77 + c70 * c94;
+                let c130: T = self.sens[0][1] + c20 * c74 + c26 * c75 + c32 * c76
+                    + c38 * c77 + c70 * c95;
+                let c140: T = self.sens[0][2] + c21 * c74 + c27 * c75 + c33 * c76
+                    + c39 * c77 + c71 * c94;
+                let c150: T = self.sens[0][3] + c22 * c74 + c28 * c75 + c34 * c76
+                    + c40 * c77 + c71 * c95;
+                let c160: T = self.sens[0][4] + c23 * c74 + c29 * c75 + c35 * c76
+                    + c41 * c77 + c72 * c94;
+                let c170: T = self.sens[0][5] + c24 * c74 + c30 * c75 + c36 * c76
+                    + c42 * c77 + c72 * c95;
+                let c180: T = self.sens[1][0] + c19 * c78 + c25 * c79 + c31 * c80
+                    + c37 * c81 + c70 * c96;
+                let c190: T = self.sens[1][1] + c20 * c78 + c26 * c79 + c32 * c80
+                    + c38 * c81 + c70 * c97;
+                let c200: T = self.sens[1][2] + c21 * c78 + c27 * c79 + c33 * c80
+                    + c39 * c81 + c71 * c96;
+                let c210: T = self.sens[1][3] + c22 * c78 + c28 * c79 + c34 * c80
+                    + c40 * c81 + c71 * c97;
+                let c220: T = self.sens[1][4] + c23 * c78 + c29 * c79 + c35 * c80
+                    + c41 * c81 + c72 * c96;
+                let c230: T = self.sens[1][5] + c24 * c78 + c30 * c79 + c36 * c80
+                    + c42 * c81 + c72 * c97;
+                let c238: T = c19 + c25 * c82 + c31 * c83 + c37 * c84 + c70 * c98;
+                let c246: T = c20 + c26 * c82 + c32 * c83 + c38 * c84 + c70 * c99;
+                let c254: T = c21 + c27 * c82 + c33 * c83 + c39 * c84 + c71 * c98;
+                let c262: T = c22 + c28 * c82 + c34 * c83 + c40 * c84 + c71 * c99;
+                let c270: T = c23 + c29 * c82 + c35 * c83 + c41 * c84 + c72 * c98;
+                let c278: T = c24 + c30 * c82 + c36 * c83 + c42 * c84 + c72 * c99;
+                let c285: T = c25 * c85 + c31 * c86 + c37 * c87 + c70 * c100;
+                let c292: T = c26 * c85 + c32 * c86 + c38 * c87 + c70 * c101;
+                let c299: T = c27 * c85 + c33 * c86 + c39 * c87 + c71 * c100;
+                let c306: T = c28 * c85 + c34 * c86 + c40 * c87 + c71 * c101;
+                let c313: T = c29 * c85 + c35 * c86 + c41 * c87 + c72 * c100;
+                let c320: T = c30 * c85 + c36 * c86 + c42 * c87 + c72 * c101;
+                let c327: T = c25 * c88 + c31 * c89 + c37 * c90 + c70 * c102;
+                let c334: T = c26 * c88 + c32 * c89 + c38 * c90 + c70 * c103;
+                let c341: T = c27 * c88 + c33 * c89 + c39 * c90 + c71 * c102;
+                let c348: T = c28 * c88 + c34 * c89 + c40 * c90 + c71 * c103;
+                let c355: T = c29 * c88 + c35 * c89 + c41 * c90 + c72 * c102;
+                let c362: T = c30 * c88 + c36 * c89 + c42 * c90 + c72 * c103;
+                let c369: T = c25 * c91 + c31 * c92 + c37 * c93 + c70 * c104;
+                let c376: T = c26 * c91 + c32 * c92 + c38 * c93 + c70 * c105;
+                let c383: T = c27 * c91 + c33 * c92 + c39 * c93 + c71 * c104;
+                let c390: T = c28 * c91 + c34 * c92 + c40 * c93 + c71 * c105;
+                let c397: T = c29 * c91 + c35 * c92 + c41 * c93 + c72 * c104;
+                let c404: T = c30 * c91 + c36 * c92 + c42 * c93 + c72 * c105;
+                let c440: T = self.obs[k][2] - moves[0][0] * c369 - moves[0][1] * c376
+                    - moves[1][0] * c383 - moves[1][1] * c390 - moves[2][0] * c397
+                    - moves[2][1] * c404;
+                let c441: T = self.obs[k][0] - reference.track[k][0];
+                let c443: T = c120 * T::constant(20.0);
+                let c448: T = c130 * T::constant(20.0);
+                let c455: T = c140 * T::constant(20.0);
+                let c464: T = c150 * T::constant(20.0);
+                let c475: T = c160 * T::constant(20.0);
+                let c488: T = c170 * T::constant(20.0);
+                let c503: T = self.obs[k][1] - reference.track[k][1];
+                let c504: T = c180 * T::constant(20.0);
+                let c506: T = self.gsum[0] + c441 * c443 + c503 * c504;
+                let c508: T = self.hsum[0][0] + c120 * c443 + c180 * c504;
+                let c509: T = c190 * T::constant(20.0);
+                let c511: T = self.gsum[1] + c441 * c448 + c503 * c509;
+                let c513: T = self.hsum[1][0] + c120 * c448 + c180 * c509;
+                let c515: T = self.hsum[1][1] + c130 * c448 + c190 * c509;
+                let c516: T = c200 * T::constant(20.0);
+                let c518: T = self.gsum[2] + c441 * c455 + c503 * c516;
+                let c520: T = self.hsum[2][0] + c120 * c455 + c180 * c516;
+                let c522: T = self.hsum[2][1] + c130 * c455 + c190 * c516;
+                let c524: T = self.hsum[2][2] + c140 * c455 + c200 * c516;
+                let c525: T = c210 * T::constant(20.0);
+                let c527: T = self.gsum[3] + c441 * c464 + c503 * c525;
+                let c529: T = self.hsum[3][0] + c120 * c464 + c180 * c525;
+                let c531: T = self.hsum[3][1] + c130 * c464 + c190 * c525;
+                let c533: T = self.hsum[3][2] + c140 * c464 + c200 * c525;
+                let c535: T = self.hsum[3][3] + c150 * c464 + c210 * c525;
+                let c536: T = c220 * T::constant(20.0);
+                let c538: T = self.gsum[4] + c441 * c475 + c503 * c536;
+                let c540: T = self.hsum[4][0] + c120 * c475 + c180 * c536;
+                let c542: T = self.hsum[4][1] + c130 * c475 + c190 * c536;
+                let c544: T = self.hsum[4][2] + c140 * c475 + c200 * c536;
+                let c546: T = self.hsum[4][3] + c150 * c475 + c210 * c536;
+                let c548: T = self.hsum[4][4] + c160 * c475 + c220 * c536;
+                let c549: T = c230 * T::constant(20.0);
+                let c551: T = self.gsum[5] + c441 * c488 + c503 * c549;
+                let c553: T = self.hsum[5][0] + c120 * c488 + c180 * c549;
+                let c555: T = self.hsum[5][1] + c130 * c488 + c190 * c549;
+                let c557: T = self.hsum[5][2] + c140 * c488 + c200 * c549;
+                let c559: T = self.hsum[5][3] + c150 * c488 + c210 * c549;
+                let c561: T = self.hsum[5][4] + c160 * c488 + c220 * c549;
+                let c563: T = self.hsum[5][5] + c170 * c488 + c230 * c549;
                 self.sens[0usize][0usize] = c120;
                 self.sens[0usize][1usize] = c130;
                 self.sens[0usize][2usize] = c140;
@@ -3811,575 +1724,189 @@ for VesselKernels<T> {
                 self.gsum[3usize] = c527;
                 self.gsum[4usize] = c538;
                 self.gsum[5usize] = c551;
-                qp.a[0usize + k][0usize] = c369;
-                qp.a[0usize + k][1usize] = c376;
-                qp.a[0usize + k][2usize] = c383;
-                qp.a[0usize + k][3usize] = c390;
-                qp.a[0usize + k][4usize] = c397;
-                qp.a[0usize + k][5usize] = c404;
-                self.offset[0usize + k] = c440;
-                qp.a[25usize + k][0usize] = c369;
-                qp.a[25usize + k][1usize] = c376;
-                qp.a[25usize + k][2usize] = c383;
-                qp.a[25usize + k][3usize] = c390;
-                qp.a[25usize + k][4usize] = c397;
-                qp.a[25usize + k][5usize] = c404;
-                self.offset[25usize + k] = c440;
+                qp.a[0 + k][0] = c369;
+                qp.a[0 + k][1] = c376;
+                qp.a[0 + k][2] = c383;
+                qp.a[0 + k][3] = c390;
+                qp.a[0 + k][4] = c397;
+                qp.a[0 + k][5] = c404;
+                self.offset[0 + k] = c440;
+                qp.a[25 + k][0] = c369;
+                qp.a[25 + k][1] = c376;
+                qp.a[25 + k][2] = c383;
+                qp.a[25 + k][3] = c390;
+                qp.a[25 + k][4] = c397;
+                qp.a[25 + k][5] = c404;
+                self.offset[25 + k] = c440;
             }
         }
         {
             let k: usize = 24usize;
             {
                 {
-                    let c0: T = moves[0usize][0usize];
-                    let c1: T = moves[0usize][1usize];
-                    let c2: T = moves[1usize][0usize];
-                    let c3: T = moves[1usize][1usize];
-                    let c4: T = moves[2usize][0usize];
-                    let c5: T = moves[2usize][1usize];
-                    let c7: T = self.sens[0usize][0usize];
-                    let c8: T = self.sens[0usize][1usize];
-                    let c9: T = self.sens[0usize][2usize];
-                    let c10: T = self.sens[0usize][3usize];
-                    let c11: T = self.sens[0usize][4usize];
-                    let c12: T = self.sens[0usize][5usize];
-                    let c13: T = self.sens[1usize][0usize];
-                    let c14: T = self.sens[1usize][1usize];
-                    let c15: T = self.sens[1usize][2usize];
-                    let c16: T = self.sens[1usize][3usize];
-                    let c17: T = self.sens[1usize][4usize];
-                    let c18: T = self.sens[1usize][5usize];
-                    let c19: T = self.sens[2usize][0usize];
-                    let c20: T = self.sens[2usize][1usize];
-                    let c21: T = self.sens[2usize][2usize];
-                    let c22: T = self.sens[2usize][3usize];
-                    let c23: T = self.sens[2usize][4usize];
-                    let c24: T = self.sens[2usize][5usize];
-                    let c25: T = self.sens[3usize][0usize];
-                    let c26: T = self.sens[3usize][1usize];
-                    let c27: T = self.sens[3usize][2usize];
-                    let c28: T = self.sens[3usize][3usize];
-                    let c29: T = self.sens[3usize][4usize];
-                    let c30: T = self.sens[3usize][5usize];
-                    let c31: T = self.sens[4usize][0usize];
-                    let c32: T = self.sens[4usize][1usize];
-                    let c33: T = self.sens[4usize][2usize];
-                    let c34: T = self.sens[4usize][3usize];
-                    let c35: T = self.sens[4usize][4usize];
-                    let c36: T = self.sens[4usize][5usize];
-                    let c37: T = self.sens[5usize][0usize];
-                    let c38: T = self.sens[5usize][1usize];
-                    let c39: T = self.sens[5usize][2usize];
-                    let c40: T = self.sens[5usize][3usize];
-                    let c41: T = self.sens[5usize][4usize];
-                    let c42: T = self.sens[5usize][5usize];
-                    let c43: T = self.hsum[0usize][0usize];
-                    let c44: T = self.hsum[1usize][0usize];
-                    let c45: T = self.hsum[1usize][1usize];
-                    let c46: T = self.hsum[2usize][0usize];
-                    let c47: T = self.hsum[2usize][1usize];
-                    let c48: T = self.hsum[2usize][2usize];
-                    let c49: T = self.hsum[3usize][0usize];
-                    let c50: T = self.hsum[3usize][1usize];
-                    let c51: T = self.hsum[3usize][2usize];
-                    let c52: T = self.hsum[3usize][3usize];
-                    let c53: T = self.hsum[4usize][0usize];
-                    let c54: T = self.hsum[4usize][1usize];
-                    let c55: T = self.hsum[4usize][2usize];
-                    let c56: T = self.hsum[4usize][3usize];
-                    let c57: T = self.hsum[4usize][4usize];
-                    let c58: T = self.hsum[5usize][0usize];
-                    let c59: T = self.hsum[5usize][1usize];
-                    let c60: T = self.hsum[5usize][2usize];
-                    let c61: T = self.hsum[5usize][3usize];
-                    let c62: T = self.hsum[5usize][4usize];
-                    let c63: T = self.hsum[5usize][5usize];
-                    let c64: T = self.gsum[0usize];
-                    let c65: T = self.gsum[1usize];
-                    let c66: T = self.gsum[2usize];
-                    let c67: T = self.gsum[3usize];
-                    let c68: T = self.gsum[4usize];
-                    let c69: T = self.gsum[5usize];
-                    let c70: T = if k.min(2usize) == 0usize {
+                    let c19: T = self.sens[2][0];
+                    let c20: T = self.sens[2][1];
+                    let c21: T = self.sens[2][2];
+                    let c22: T = self.sens[2][3];
+                    let c23: T = self.sens[2][4];
+                    let c24: T = self.sens[2][5];
+                    let c25: T = self.sens[3][0];
+                    let c26: T = self.sens[3][1];
+                    let c27: T = self.sens[3][2];
+                    let c28: T = self.sens[3][3];
+                    let c29: T = self.sens[3][4];
+                    let c30: T = self.sens[3][5];
+                    let c31: T = self.sens[4][0];
+                    let c32: T = self.sens[4][1];
+                    let c33: T = self.sens[4][2];
+                    let c34: T = self.sens[4][3];
+                    let c35: T = self.sens[4][4];
+                    let c36: T = self.sens[4][5];
+                    let c37: T = self.sens[5][0];
+                    let c38: T = self.sens[5][1];
+                    let c39: T = self.sens[5][2];
+                    let c40: T = self.sens[5][3];
+                    let c41: T = self.sens[5][4];
+                    let c42: T = self.sens[5][5];
+                    let c70: T = if k.min(2) == 0 {
                         <T as ::mpc_runtime::Real>::ONE
                     } else {
                         <T as ::mpc_runtime::Real>::ZERO
                     };
-                    let c71: T = if k.min(2usize) == 1usize {
+                    let c71: T = if k.min(2) == 1 {
                         <T as ::mpc_runtime::Real>::ONE
                     } else {
                         <T as ::mpc_runtime::Real>::ZERO
                     };
-                    let c72: T = if k.min(2usize) == 2usize {
+                    let c72: T = if k.min(2) == 2 {
                         <T as ::mpc_runtime::Real>::ONE
                     } else {
                         <T as ::mpc_runtime::Real>::ZERO
                     };
-                    let c74: T = self.jac[k][0usize];
-                    let c75: T = self.jac[k][1usize];
-                    let c76: T = self.jac[k][2usize];
-                    let c77: T = self.jac[k][3usize];
-                    let c78: T = self.jac[k][4usize];
-                    let c79: T = self.jac[k][5usize];
-                    let c80: T = self.jac[k][6usize];
-                    let c81: T = self.jac[k][7usize];
-                    let c82: T = self.jac[k][8usize];
-                    let c83: T = self.jac[k][9usize];
-                    let c84: T = self.jac[k][10usize];
-                    let c85: T = self.jac[k][11usize];
-                    let c86: T = self.jac[k][12usize];
-                    let c87: T = self.jac[k][13usize];
-                    let c88: T = self.jac[k][14usize];
-                    let c89: T = self.jac[k][15usize];
-                    let c90: T = self.jac[k][16usize];
-                    let c91: T = self.jac[k][17usize];
-                    let c92: T = self.jac[k][18usize];
-                    let c93: T = self.jac[k][19usize];
-                    let c94: T = self.jac[k][20usize];
-                    let c95: T = self.jac[k][21usize];
-                    let c96: T = self.jac[k][22usize];
-                    let c97: T = self.jac[k][23usize];
-                    let c98: T = self.jac[k][24usize];
-                    let c99: T = self.jac[k][25usize];
-                    let c100: T = self.jac[k][26usize];
-                    let c101: T = self.jac[k][27usize];
-                    let c102: T = self.jac[k][28usize];
-                    let c103: T = self.jac[k][29usize];
-                    let c104: T = self.jac[k][30usize];
-                    let c105: T = self.jac[k][31usize];
-                    let c106: T = self.obs[k][0usize];
-                    let c107: T = self.obs[k][1usize];
-                    let c108: T = self.obs[k][2usize];
-                    let c109: T = reference.track[k][0usize];
-                    let c110: T = reference.track[k][1usize];
-                    let c111: T = c19 * c74;
-                    let c112: T = c7 + c111;
-                    let c113: T = c25 * c75;
-                    let c114: T = c112 + c113;
-                    let c115: T = c31 * c76;
-                    let c116: T = c114 + c115;
-                    let c117: T = c37 * c77;
-                    let c118: T = c116 + c117;
-                    let c119: T = c70 * c94;
-                    let c120: T = c118 + c119;
-                    let c121: T = c20 * c74;
-                    let c122: T = c8 + c121;
-                    let c123: T = c26 * c75;
-                    let c124: T = c122 + c123;
-                    let c125: T = c32 * c76;
-                    let c126: T = c124 + c125;
-                    let c127: T = c38 * c77;
-                    let c128: T = c126 + c127;
-                    let c129: T = c70 * c95;
-                    let c130: T = c128 + c129;
-                    let c131: T = c21 * c74;
-                    let c132: T = c9 + c131;
-                    let c133: T = c27 * c75;
-                    let c134: T = c132 + c133;
-                    let c135: T = c33 * c76;
-                    let c136: T = c134 + c135;
-                    let c137: T = c39 * c77;
-                    let c138: T = c136 + c137;
-                    let c139: T = c71 * c94;
-                    let c140: T = c138 + c139;
-                    let c141: T = c22 * c74;
-                    let c142: T = c10 + c141;
-                    let c143: T = c28 * c75;
-                    let c144: T = c142 + c143;
-                    let c145: T = c34 * c76;
-                    let c146: T = c144 + c145;
-                    let c147: T = c40 * c77;
-                    let c148: T = c146 + c147;
-                    let c149: T = c71 * c95;
-                    let c150: T = c148 + c149;
-                    let c151: T = c23 * c74;
-                    let c152: T = c11 + c151;
-                    let c153: T = c29 * c75;
-                    let c154: T = c152 + c153;
-                    let c155: T = c35 * c76;
-                    let c156: T = c154 + c155;
-                    let c157: T = c41 * c77;
-                    let c158: T = c156 + c157;
-                    let c159: T = c72 * c94;
-                    let c160: T = c158 + c159;
-                    let c161: T = c24 * c74;
-                    let c162: T = c12 + c161;
-                    let c163: T = c30 * c75;
-                    let c164: T = c162 + c163;
-                    let c165: T = c36 * c76;
-                    let c166: T = c164 + c165;
-                    let c167: T = c42 * c77;
-                    let c168: T = c166 + c167;
-                    let c169: T = c72 * c95;
-                    let c170: T = c168 + c169;
-                    let c171: T = c19 * c78;
-                    let c172: T = c13 + c171;
-                    let c173: T = c25 * c79;
-                    let c174: T = c172 + c173;
-                    let c175: T = c31 * c80;
-                    let c176: T = c174 + c175;
-                    let c177: T = c37 * c81;
-                    let c178: T = c176 + c177;
-                    let c179: T = c70 * c96;
-                    let c180: T = c178 + c179;
-                    let c181: T = c20 * c78;
-                    let c182: T = c14 + c181;
-                    let c183: T = c26 * c79;
-                    let c184: T = c182 + c183;
-                    let c185: T = c32 * c80;
-                    let c186: T = c184 + c185;
-                    let c187: T = c38 * c81;
-                    let c188: T = c186 + c187;
-                    let c189: T = c70 * c97;
-                    let c190: T = c188 + c189;
-                    let c191: T = c21 * c78;
-                    let c192: T = c15 + c191;
-                    let c193: T = c27 * c79;
-                    let c194: T = c192 + c193;
-                    let c195: T = c33 * c80;
-                    let c196: T = c194 + c195;
-                    let c197: T = c39 * c81;
-                    let c198: T = c196 + c197;
-                    let c199: T = c71 * c96;
-                    let c200: T = c198 + c199;
-                    let c201: T = c22 * c78;
-                    let c202: T = c16 + c201;
-                    let c203: T = c28 * c79;
-                    let c204: T = c202 + c203;
-                    let c205: T = c34 * c80;
-                    let c206: T = c204 + c205;
-                    let c207: T = c40 * c81;
-                    let c208: T = c206 + c207;
-                    let c209: T = c71 * c97;
-                    let c210: T = c208 + c209;
-                    let c211: T = c23 * c78;
-                    let c212: T = c17 + c211;
-                    let c213: T = c29 * c79;
-                    let c214: T = c212 + c213;
-                    let c215: T = c35 * c80;
-                    let c216: T = c214 + c215;
-                    let c217: T = c41 * c81;
-                    let c218: T = c216 + c217;
-                    let c219: T = c72 * c96;
-                    let c220: T = c218 + c219;
-                    let c221: T = c24 * c78;
-                    let c222: T = c18 + c221;
-                    let c223: T = c30 * c79;
-                    let c224: T = c222 + c223;
-                    let c225: T = c36 * c80;
-                    let c226: T = c224 + c225;
-                    let c227: T = c42 * c81;
-                    let c228: T = c226 + c227;
-                    let c229: T = c72 * c97;
-                    let c230: T = c228 + c229;
-                    let c231: T = c25 * c82;
-                    let c232: T = c19 + c231;
-                    let c233: T = c31 * c83;
-                    let c234: T = c232 + c233;
-                    let c235: T = c37 * c84;
-                    let c236: T = c234 + c235;
-                    let c237: T = c70 * c98;
-                    let c238: T = c236 + c237;
-                    let c239: T = c26 * c82;
-                    let c240: T = c20 + c239;
-                    let c241: T = c32 * c83;
-                    let c242: T = c240 + c241;
-                    let c243: T = c38 * c84;
-                    let c244: T = c242 + c243;
-                    let c245: T = c70 * c99;
-                    let c246: T = c244 + c245;
-                    let c247: T = c27 * c82;
-                    let c248: T = c21 + c247;
-                    let c249: T = c33 * c83;
-                    let c250: T = c248 + c249;
-                    let c251: T = c39 * c84;
-                    let c252: T = c250 + c251;
-                    let c253: T = c71 * c98;
-                    let c254: T = c252 + c253;
-                    let c255: T = c28 * c82;
-                    let c256: T = c22 + c255;
-                    let c257: T = c34 * c83;
-                    let c258: T = c256 + c257;
-                    let c259: T = c40 * c84;
-                    let c260: T = c258 + c259;
-                    let c261: T = c71 * c99;
-                    let c262: T = c260 + c261;
-                    let c263: T = c29 * c82;
-                    let c264: T = c23 + c263;
-                    let c265: T = c35 * c83;
-                    let c266: T = c264 + c265;
-                    let c267: T = c41 * c84;
-                    let c268: T = c266 + c267;
-                    let c269: T = c72 * c98;
-                    let c270: T = c268 + c269;
-                    let c271: T = c30 * c82;
-                    let c272: T = c24 + c271;
-                    let c273: T = c36 * c83;
-                    let c274: T = c272 + c273;
-                    let c275: T = c42 * c84;
-                    let c276: T = c274 + c275;
-                    let c277: T = c72 * c99;
-                    let c278: T = c276 + c277;
-                    let c279: T = c25 * c85;
-                    let c280: T = c31 * c86;
-                    let c281: T = c279 + c280;
-                    let c282: T = c37 * c87;
-                    let c283: T = c281 + c282;
-                    let c284: T = c70 * c100;
-                    let c285: T = c283 + c284;
-                    let c286: T = c26 * c85;
-                    let c287: T = c32 * c86;
-                    let c288: T = c286 + c287;
-                    let c289: T = c38 * c87;
-                    let c290: T = c288 + c289;
-                    let c291: T = c70 * c101;
-                    let c292: T = c290 + c291;
-                    let c293: T = c27 * c85;
-                    let c294: T = c33 * c86;
-                    let c295: T = c293 + c294;
-                    let c296: T = c39 * c87;
-                    let c297: T = c295 + c296;
-                    let c298: T = c71 * c100;
-                    let c299: T = c297 + c298;
-                    let c300: T = c28 * c85;
-                    let c301: T = c34 * c86;
-                    let c302: T = c300 + c301;
-                    let c303: T = c40 * c87;
-                    let c304: T = c302 + c303;
-                    let c305: T = c71 * c101;
-                    let c306: T = c304 + c305;
-                    let c307: T = c29 * c85;
-                    let c308: T = c35 * c86;
-                    let c309: T = c307 + c308;
-                    let c310: T = c41 * c87;
-                    let c311: T = c309 + c310;
-                    let c312: T = c72 * c100;
-                    let c313: T = c311 + c312;
-                    let c314: T = c30 * c85;
-                    let c315: T = c36 * c86;
-                    let c316: T = c314 + c315;
-                    let c317: T = c42 * c87;
-                    let c318: T = c316 + c317;
-                    let c319: T = c72 * c101;
-                    let c320: T = c318 + c319;
-                    let c321: T = c25 * c88;
-                    let c322: T = c31 * c89;
-                    let c323: T = c321 + c322;
-                    let c324: T = c37 * c90;
-                    let c325: T = c323 + c324;
-                    let c326: T = c70 * c102;
-                    let c327: T = c325 + c326;
-                    let c328: T = c26 * c88;
-                    let c329: T = c32 * c89;
-                    let c330: T = c328 + c329;
-                    let c331: T = c38 * c90;
-                    let c332: T = c330 + c331;
-                    let c333: T = c70 * c103;
-                    let c334: T = c332 + c333;
-                    let c335: T = c27 * c88;
-                    let c336: T = c33 * c89;
-                    let c337: T = c335 + c336;
-                    let c338: T = c39 * c90;
-                    let c339: T = c337 + c338;
-                    let c340: T = c71 * c102;
-                    let c341: T = c339 + c340;
-                    let c342: T = c28 * c88;
-                    let c343: T = c34 * c89;
-                    let c344: T = c342 + c343;
-                    let c345: T = c40 * c90;
-                    let c346: T = c344 + c345;
-                    let c347: T = c71 * c103;
-                    let c348: T = c346 + c347;
-                    let c349: T = c29 * c88;
-                    let c350: T = c35 * c89;
-                    let c351: T = c349 + c350;
-                    let c352: T = c41 * c90;
-                    let c353: T = c351 + c352;
-                    let c354: T = c72 * c102;
-                    let c355: T = c353 + c354;
-                    let c356: T = c30 * c88;
-                    let c357: T = c36 * c89;
-                    let c358: T = c356 + c357;
-                    let c359: T = c42 * c90;
-                    let c360: T = c358 + c359;
-                    let c361: T = c72 * c103;
-                    let c362: T = c360 + c361;
-                    let c363: T = c25 * c91;
-                    let c364: T = c31 * c92;
-                    let c365: T = c363 + c364;
-                    let c366: T = c37 * c93;
-                    let c367: T = c365 + c366;
-                    let c368: T = c70 * c104;
-                    let c369: T = c367 + c368;
-                    let c370: T = c26 * c91;
-                    let c371: T = c32 * c92;
-                    let c372: T = c370 + c371;
-                    let c373: T = c38 * c93;
-                    let c374: T = c372 + c373;
-                    let c375: T = c70 * c105;
-                    let c376: T = c374 + c375;
-                    let c377: T = c27 * c91;
-                    let c378: T = c33 * c92;
-                    let c379: T = c377 + c378;
-                    let c380: T = c39 * c93;
-                    let c381: T = c379 + c380;
-                    let c382: T = c71 * c104;
-                    let c383: T = c381 + c382;
-                    let c384: T = c28 * c91;
-                    let c385: T = c34 * c92;
-                    let c386: T = c384 + c385;
-                    let c387: T = c40 * c93;
-                    let c388: T = c386 + c387;
-                    let c389: T = c71 * c105;
-                    let c390: T = c388 + c389;
-                    let c391: T = c29 * c91;
-                    let c392: T = c35 * c92;
-                    let c393: T = c391 + c392;
-                    let c394: T = c41 * c93;
-                    let c395: T = c393 + c394;
-                    let c396: T = c72 * c104;
-                    let c397: T = c395 + c396;
-                    let c398: T = c30 * c91;
-                    let c399: T = c36 * c92;
-                    let c400: T = c398 + c399;
-                    let c401: T = c42 * c93;
-                    let c402: T = c400 + c401;
-                    let c403: T = c72 * c105;
-                    let c404: T = c402 + c403;
-                    let c429: T = c0 * c369;
-                    let c430: T = c108 - c429;
-                    let c431: T = c1 * c376;
-                    let c432: T = c430 - c431;
-                    let c433: T = c2 * c383;
-                    let c434: T = c432 - c433;
-                    let c435: T = c3 * c390;
-                    let c436: T = c434 - c435;
-                    let c437: T = c4 * c397;
-                    let c438: T = c436 - c437;
-                    let c439: T = c5 * c404;
-                    let c440: T = c438 - c439;
-                    let c441: T = c106 - c109;
-                    let c443: T = c120 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c444: T = c441 * c443;
-                    let c445: T = c64 + c444;
-                    let c446: T = c120 * c443;
-                    let c447: T = c43 + c446;
-                    let c448: T = c130 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c449: T = c441 * c448;
-                    let c450: T = c65 + c449;
-                    let c451: T = c120 * c448;
-                    let c452: T = c44 + c451;
-                    let c453: T = c130 * c448;
-                    let c454: T = c45 + c453;
-                    let c455: T = c140 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c456: T = c441 * c455;
-                    let c457: T = c66 + c456;
-                    let c458: T = c120 * c455;
-                    let c459: T = c46 + c458;
-                    let c460: T = c130 * c455;
-                    let c461: T = c47 + c460;
-                    let c462: T = c140 * c455;
-                    let c463: T = c48 + c462;
-                    let c464: T = c150 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c465: T = c441 * c464;
-                    let c466: T = c67 + c465;
-                    let c467: T = c120 * c464;
-                    let c468: T = c49 + c467;
-                    let c469: T = c130 * c464;
-                    let c470: T = c50 + c469;
-                    let c471: T = c140 * c464;
-                    let c472: T = c51 + c471;
-                    let c473: T = c150 * c464;
-                    let c474: T = c52 + c473;
-                    let c475: T = c160 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c476: T = c441 * c475;
-                    let c477: T = c68 + c476;
-                    let c478: T = c120 * c475;
-                    let c479: T = c53 + c478;
-                    let c480: T = c130 * c475;
-                    let c481: T = c54 + c480;
-                    let c482: T = c140 * c475;
-                    let c483: T = c55 + c482;
-                    let c484: T = c150 * c475;
-                    let c485: T = c56 + c484;
-                    let c486: T = c160 * c475;
-                    let c487: T = c57 + c486;
-                    let c488: T = c170 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c489: T = c441 * c488;
-                    let c490: T = c69 + c489;
-                    let c491: T = c120 * c488;
-                    let c492: T = c58 + c491;
-                    let c493: T = c130 * c488;
-                    let c494: T = c59 + c493;
-                    let c495: T = c140 * c488;
-                    let c496: T = c60 + c495;
-                    let c497: T = c150 * c488;
-                    let c498: T = c61 + c497;
-                    let c499: T = c160 * c488;
-                    let c500: T = c62 + c499;
-                    let c501: T = c170 * c488;
-                    let c502: T = c63 + c501;
-                    let c503: T = c107 - c110;
-                    let c504: T = c180 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c505: T = c503 * c504;
-                    let c506: T = c445 + c505;
-                    let c507: T = c180 * c504;
-                    let c508: T = c447 + c507;
-                    let c509: T = c190 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c510: T = c503 * c509;
-                    let c511: T = c450 + c510;
-                    let c512: T = c180 * c509;
-                    let c513: T = c452 + c512;
-                    let c514: T = c190 * c509;
-                    let c515: T = c454 + c514;
-                    let c516: T = c200 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c517: T = c503 * c516;
-                    let c518: T = c457 + c517;
-                    let c519: T = c180 * c516;
-                    let c520: T = c459 + c519;
-                    let c521: T = c190 * c516;
-                    let c522: T = c461 + c521;
-                    let c523: T = c200 * c516;
-                    let c524: T = c463 + c523;
-                    let c525: T = c210 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c526: T = c503 * c525;
-                    let c527: T = c466 + c526;
-                    let c528: T = c180 * c525;
-                    let c529: T = c468 + c528;
-                    let c530: T = c190 * c525;
-                    let c531: T = c470 + c530;
-                    let c532: T = c200 * c525;
-                    let c533: T = c472 + c532;
-                    let c534: T = c210 * c525;
-                    let c535: T = c474 + c534;
-                    let c536: T = c220 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c537: T = c503 * c536;
-                    let c538: T = c477 + c537;
-                    let c539: T = c180 * c536;
-                    let c540: T = c479 + c539;
-                    let c541: T = c190 * c536;
-                    let c542: T = c481 + c541;
-                    let c543: T = c200 * c536;
-                    let c544: T = c483 + c543;
-                    let c545: T = c210 * c536;
-                    let c546: T = c485 + c545;
-                    let c547: T = c220 * c536;
-                    let c548: T = c487 + c547;
-                    let c549: T = c230 * <T as ::mpc_runtime::Scalar>::constant(20.0);
-                    let c550: T = c503 * c549;
-                    let c551: T = c490 + c550;
-                    let c552: T = c180 * c549;
-                    let c553: T = c492 + c552;
-                    let c554: T = c190 * c549;
-                    let c555: T = c494 + c554;
-                    let c556: T = c200 * c549;
-                    let c557: T = c496 + c556;
-                    let c558: T = c210 * c549;
-                    let c559: T = c498 + c558;
-                    let c560: T = c220 * c549;
-                    let c561: T = c500 + c560;
-                    let c562: T = c230 * c549;
-                    let c563: T = c502 + c562;
+                    let c74: T = self.jac[k][0];
+                    let c75: T = self.jac[k][1];
+                    let c76: T = self.jac[k][2];
+                    let c77: T = self.jac[k][3];
+                    let c78: T = self.jac[k][4];
+                    let c79: T = self.jac[k][5];
+                    let c80: T = self.jac[k][6];
+                    let c81: T = self.jac[k][7];
+                    let c82: T = self.jac[k][8];
+                    let c83: T = self.jac[k][9];
+                    let c84: T = self.jac[k][10];
+                    let c85: T = self.jac[k][11];
+                    let c86: T = self.jac[k][12];
+                    let c87: T = self.jac[k][13];
+                    let c88: T = self.jac[k][14];
+                    let c89: T = self.jac[k][15];
+                    let c90: T = self.jac[k][16];
+                    let c91: T = self.jac[k][17];
+                    let c92: T = self.jac[k][18];
+                    let c93: T = self.jac[k][19];
+                    let c94: T = self.jac[k][20];
+                    let c95: T = self.jac[k][21];
+                    let c96: T = self.jac[k][22];
+                    let c97: T = self.jac[k][23];
+                    let c98: T = self.jac[k][24];
+                    let c99: T = self.jac[k][25];
+                    let c100: T = self.jac[k][26];
+                    let c101: T = self.jac[k][27];
+                    let c102: T = self.jac[k][28];
+                    let c103: T = self.jac[k][29];
+                    let c104: T = self.jac[k][30];
+                    let c105: T = self.jac[k][31];
+                    let c120: T = self.sens[0][0] + c19 * c74 + c25 * c75 + c31 * c76
+                        + c37 * c77 + c70 * c94;
+                    let c130: T = self.sens[0][1] + c20 * c74 + c26 * c75 + c32 * c76
+                        + c38 * c77 + c70 * c95;
+                    let c140: T = self.sens[0][2] + c21 * c74 + c27 * c75 + c33 * c76
+                        + c39 * c77 + c71 * c94;
+                    let c150: T = self.sens[0][3] + c22 * c74 + c28 * c75 + c34 * c76
+                        + c40 * c77 + c71 * c95;
+                    let c160: T = self.sens[0][4] + c23 * c74 + c29 * c75 + c35 * c76
+                        + c41 * c77 + c72 * c94;
+                    let c170: T = self.sens[0][5] + c24 * c74 + c30 * c75 + c36 * c76
+                        + c42 * c77 + c72 * c95;
+                    let c180: T = self.sens[1][0] + c19 * c78 + c25 * c79 + c31 * c80
+                        + c37 * c81 + c70 * c96;
+                    let c190: T = self.sens[1][1] + c20 * c78 + c26 * c79 + c32 * c80
+                        + c38 * c81 + c70 * c97;
+                    let c200: T = self.sens[1][2] + c21 * c78 + c27 * c79 + c33 * c80
+                        + c39 * c81 + c71 * c96;
+                    let c210: T = self.sens[1][3] + c22 * c78 + c28 * c79 + c34 * c80
+                        + c40 * c81 + c71 * c97;
+                    let c220: T = self.sens[1][4] + c23 * c78 + c29 * c79 + c35 * c80
+                        + c41 * c81 + c72 * c96;
+                    let c230: T = self.sens[1][5] + c24 * c78 + c30 * c79 + c36 * c80
+                        + c42 * c81 + c72 * c97;
+                    let c238: T = c19 + c25 * c82 + c31 * c83 + c37 * c84 + c70 * c98;
+                    let c246: T = c20 + c26 * c82 + c32 * c83 + c38 * c84 + c70 * c99;
+                    let c254: T = c21 + c27 * c82 + c33 * c83 + c39 * c84 + c71 * c98;
+                    let c262: T = c22 + c28 * c82 + c34 * c83 + c40 * c84 + c71 * c99;
+                    let c270: T = c23 + c29 * c82 + c35 * c83 + c41 * c84 + c72 * c98;
+                    let c278: T = c24 + c30 * c82 + c36 * c83 + c42 * c84 + c72 * c99;
+                    let c285: T = c25 * c85 + c31 * c86 + c37 * c87 + c70 * c100;
+                    let c292: T = c26 * c85 + c32 * c86 + c38 * c87 + c70 * c101;
+                    let c299: T = c27 * c85 + c33 * c86 + c39 * c87 + c71 * c100;
+                    let c306: T = c28 * c85 + c34 * c86 + c40 * c87 + c71 * c101;
+                    let c313: T = c29 * c85 + c35 * c86 + c41 * c87 + c72 * c100;
+                    let c320: T = c30 * c85 + c36 * c86 + c42 * c87 + c72 * c101;
+                    let c327: T = c25 * c88 + c31 * c89 + c37 * c90 + c70 * c102;
+                    let c334: T = c26 * c88 + c32 * c89 + c38 * c90 + c70 * c103;
+                    let c341: T = c27 * c88 + c33 * c89 + c39 * c90 + c71 * c102;
+                    let c348: T = c28 * c88 + c34 * c89 + c40 * c90 + c71 * c103;
+                    let c355: T = c29 * c88 + c35 * c89 + c41 * c90 + c72 * c102;
+                    let c362: T = c30 * c88 + c36 * c89 + c42 * c90 + c72 * c103;
+                    let c369: T = c25 * c91 + c31 * c92 + c37 * c93 + c70 * c104;
+                    let c376: T = c26 * c91 + c32 * c92 + c38 * c93 + c70 * c105;
+                    let c383: T = c27 * c91 + c33 * c92 + c39 * c93 + c71 * c104;
+                    let c390: T = c28 * c91 + c34 * c92 + c40 * c93 + c71 * c105;
+                    let c397: T = c29 * c91 + c35 * c92 + c41 * c93 + c72 * c104;
+                    let c404: T = c30 * c91 + c36 * c92 + c42 * c93 + c72 * c105;
+                    let c440: T = self.obs[k][2] - moves[0][0] * c369
+                        - moves[0][1] * c376 - moves[1][0] * c383 - moves[1][1] * c390
+                        - moves[2][0] * c397 - moves[2][1] * c404;
+                    let c441: T = self.obs[k][0] - reference.track[k][0];
+                    let c443: T = c120 * T::constant(20.0);
+                    let c448: T = c130 * T::constant(20.0);
+                    let c455: T = c140 * T::constant(20.0);
+                    let c464: T = c150 * T::constant(20.0);
+                    let c475: T = c160 * T::constant(20.0);
+                    let c488: T = c170 * T::constant(20.0);
+                    let c503: T = self.obs[k][1] - reference.track[k][1];
+                    let c504: T = c180 * T::constant(20.0);
+                    let c506: T = self.gsum[0] + c441 * c443 + c503 * c504;
+                    let c508: T = self.hsum[0][0] + c120 * c443 + c180 * c504;
+                    let c509: T = c190 * T::constant(20.0);
+                    let c511: T = self.gsum[1] + c441 * c448 + c503 * c509;
+                    let c513: T = self.hsum[1][0] + c120 * c448 + c180 * c509;
+                    let c515: T = self.hsum[1][1] + c130 * c448 + c190 * c509;
+                    let c516: T = c200 * T::constant(20.0);
+                    let c518: T = self.gsum[2] + c441 * c455 + c503 * c516;
+                    let c520: T = self.hsum[2][0] + c120 * c455 + c180 * c516;
+                    let c522: T = self.hsum[2][1] + c130 * c455 + c190 * c516;
+                    let c524: T = self.hsum[2][2] + c140 * c455 + c200 * c516;
+                    let c525: T = c210 * T::constant(20.0);
+                    let c527: T = self.gsum[3] + c441 * c464 + c503 * c525;
+                    let c529: T = self.hsum[3][0] + c120 * c464 + c180 * c525;
+                    let c531: T = self.hsum[3][1] + c130 * c464 + c190 * c525;
+                    let c533: T = self.hsum[3][2] + c140 * c464 + c200 * c525;
+                    let c535: T = self.hsum[3][3] + c150 * c464 + c210 * c525;
+                    let c536: T = c220 * T::constant(20.0);
+                    let c538: T = self.gsum[4] + c441 * c475 + c503 * c536;
+                    let c540: T = self.hsum[4][0] + c120 * c475 + c180 * c536;
+                    let c542: T = self.hsum[4][1] + c130 * c475 + c190 * c536;
+                    let c544: T = self.hsum[4][2] + c140 * c475 + c200 * c536;
+                    let c546: T = self.hsum[4][3] + c150 * c475 + c210 * c536;
+                    let c548: T = self.hsum[4][4] + c160 * c475 + c220 * c536;
+                    let c549: T = c230 * T::constant(20.0);
+                    let c551: T = self.gsum[5] + c441 * c488 + c503 * c549;
+                    let c553: T = self.hsum[5][0] + c120 * c488 + c180 * c549;
+                    let c555: T = self.hsum[5][1] + c130 * c488 + c190 * c549;
+                    let c557: T = self.hsum[5][2] + c140 * c488 + c200 * c549;
+                    let c559: T = self.hsum[5][3] + c150 * c488 + c210 * c549;
+                    let c561: T = self.hsum[5][4] + c160 * c488 + c220 * c549;
+                    let c563: T = self.hsum[5][5] + c170 * c488 + c230 * c549;
                     self.sens[0usize][0usize] = c120;
                     self.sens[0usize][1usize] = c130;
                     self.sens[0usize][2usize] = c140;
@@ -4443,20 +1970,20 @@ for VesselKernels<T> {
                     self.gsum[3usize] = c527;
                     self.gsum[4usize] = c538;
                     self.gsum[5usize] = c551;
-                    qp.a[0usize + k][0usize] = c369;
-                    qp.a[0usize + k][1usize] = c376;
-                    qp.a[0usize + k][2usize] = c383;
-                    qp.a[0usize + k][3usize] = c390;
-                    qp.a[0usize + k][4usize] = c397;
-                    qp.a[0usize + k][5usize] = c404;
-                    self.offset[0usize + k] = c440;
-                    qp.a[25usize + k][0usize] = c369;
-                    qp.a[25usize + k][1usize] = c376;
-                    qp.a[25usize + k][2usize] = c383;
-                    qp.a[25usize + k][3usize] = c390;
-                    qp.a[25usize + k][4usize] = c397;
-                    qp.a[25usize + k][5usize] = c404;
-                    self.offset[25usize + k] = c440;
+                    qp.a[0 + k][0] = c369;
+                    qp.a[0 + k][1] = c376;
+                    qp.a[0 + k][2] = c383;
+                    qp.a[0 + k][3] = c390;
+                    qp.a[0 + k][4] = c397;
+                    qp.a[0 + k][5] = c404;
+                    self.offset[0 + k] = c440;
+                    qp.a[25 + k][0] = c369;
+                    qp.a[25 + k][1] = c376;
+                    qp.a[25 + k][2] = c383;
+                    qp.a[25 + k][3] = c390;
+                    qp.a[25 + k][4] = c397;
+                    qp.a[25 + k][5] = c404;
+                    self.offset[25 + k] = c440;
                 }
             }
         }
@@ -4479,14 +2006,8 @@ for VesselKernels<T> {
     ) {
         let p = params.scalars();
         let uprev = reference.previous_input.to_array();
-        let lo: [T; 2usize] = [
-            <T as ::mpc_runtime::Scalar>::constant(-2.0),
-            <T as ::mpc_runtime::Scalar>::constant(-0.5),
-        ];
-        let hi: [T; 2usize] = [
-            <T as ::mpc_runtime::Scalar>::constant(4.0),
-            <T as ::mpc_runtime::Scalar>::constant(0.5),
-        ];
+        let lo: [T; 2usize] = [T::constant(-2.0), T::constant(-0.5)];
+        let hi: [T; 2usize] = [T::constant(4.0), T::constant(0.5)];
         for j in 0..3usize {
             for i in 0..2usize {
                 qp.lb[j * 2usize + i] = lo[i];
@@ -4495,11 +2016,11 @@ for VesselKernels<T> {
         }
         for k in 0..25usize {
             let r = 0usize + k;
-            qp.lba[r] = <T as ::mpc_runtime::Scalar>::constant(-0.3) - self.offset[r];
+            qp.lba[r] = T::constant(-0.3) - self.offset[r];
         }
         for k in 0..25usize {
             let r = 25usize + k;
-            qp.uba[r] = <T as ::mpc_runtime::Scalar>::constant(0.3) - self.offset[r];
+            qp.uba[r] = T::constant(0.3) - self.offset[r];
         }
     }
     fn increment_limits(params: &VesselParams<T>) -> [(T, T); 2usize] {
@@ -4538,20 +2059,16 @@ for VesselKernels<T> {
             self.jac[k] = jac;
             let (obs, obs_jac) = Vessel::observe(&next, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
-            let v = <T as ::mpc_runtime::Scalar>::constant(-0.3) - obs[2usize];
+            cost += T::constant(10.0) * e * e;
+            let v = T::constant(-0.3) - obs[2usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
             }
-            let v = obs[2usize] - <T as ::mpc_runtime::Scalar>::constant(0.3);
+            let v = obs[2usize] - T::constant(0.3);
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
             }
             finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
                 & finite(&obs_jac);
@@ -4567,50 +2084,44 @@ for VesselKernels<T> {
         for k in (0..25usize).rev() {
             let obs = &self.obs[k];
             let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
-            dy[0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(20.0)
-                    * (obs[0usize] - reference.track[k][0usize]);
-            dy[1usize]
-                += <T as ::mpc_runtime::Scalar>::constant(20.0)
-                    * (obs[1usize] - reference.track[k][1usize]);
-            let v = <T as ::mpc_runtime::Scalar>::constant(-0.3) - obs[2usize];
+            dy[0usize] += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
+            dy[1usize] += T::constant(20.0) * (obs[1usize] - reference.track[k][1usize]);
+            let v = T::constant(-0.3) - obs[2usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
                 dy[2usize]
                     += -<T as ::mpc_runtime::Real>::ONE
-                        * (<T as ::mpc_runtime::Scalar>::constant(100.0)
-                            + <T as ::mpc_runtime::Scalar>::constant(2.0) * v);
+                        * (T::constant(100.0) + T::constant(2.0) * v);
             }
-            let v = obs[2usize] - <T as ::mpc_runtime::Scalar>::constant(0.3);
+            let v = obs[2usize] - T::constant(0.3);
             if v > <T as ::mpc_runtime::Real>::ZERO {
                 dy[2usize]
                     += <T as ::mpc_runtime::Real>::ONE
-                        * (<T as ::mpc_runtime::Scalar>::constant(100.0)
-                            + <T as ::mpc_runtime::Scalar>::constant(2.0) * v);
+                        * (T::constant(100.0) + T::constant(2.0) * v);
             }
             let c: [[T; 6usize]; 3usize] = [
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    T::constant(1.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
                 ],
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(1.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
                 ],
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(1.0),
                 ],
             ];
             for o in 0..3usize {
@@ -4634,49 +2145,49 @@ for VesselKernels<T> {
             }
             let a: [[T; 6usize]; 6usize] = [
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    T::constant(1.0),
+                    T::constant(0.0),
                     self.jac[k][0usize],
                     self.jac[k][1usize],
                     self.jac[k][2usize],
                     self.jac[k][3usize],
                 ],
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    T::constant(0.0),
+                    T::constant(1.0),
                     self.jac[k][4usize],
                     self.jac[k][5usize],
                     self.jac[k][6usize],
                     self.jac[k][7usize],
                 ],
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(1.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(1.0),
                     self.jac[k][8usize],
                     self.jac[k][9usize],
                     self.jac[k][10usize],
                 ],
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
                     self.jac[k][11usize],
                     self.jac[k][12usize],
                     self.jac[k][13usize],
                 ],
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
                     self.jac[k][14usize],
                     self.jac[k][15usize],
                     self.jac[k][16usize],
                 ],
                 [
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
-                    <T as ::mpc_runtime::Scalar>::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
+                    T::constant(0.0),
                     self.jac[k][17usize],
                     self.jac[k][18usize],
                     self.jac[k][19usize],
@@ -4693,44 +2204,34 @@ for VesselKernels<T> {
         for j in 0..3usize {
             let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
             grad[j * 2usize + 0usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.002)
-                    * (moves[j][0usize] - uref[0usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0)
-                        * (moves[j][0usize] - previous);
+                += T::constant(0.002) * (moves[j][0usize] - uref[0usize])
+                    + T::constant(0.0) * (moves[j][0usize] - previous);
             if j > 0 {
                 grad[(j - 1) * 2usize + 0usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.0)
-                        * (moves[j][0usize] - previous);
+                    -= T::constant(0.0) * (moves[j][0usize] - previous);
             }
         }
         for j in 0..3usize {
             let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
             grad[j * 2usize + 1usize]
-                += <T as ::mpc_runtime::Scalar>::constant(0.02)
-                    * (moves[j][1usize] - uref[1usize])
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0)
-                        * (moves[j][1usize] - previous);
+                += T::constant(0.02) * (moves[j][1usize] - uref[1usize])
+                    + T::constant(0.0) * (moves[j][1usize] - previous);
             if j > 0 {
                 grad[(j - 1) * 2usize + 1usize]
-                    -= <T as ::mpc_runtime::Scalar>::constant(0.0)
-                        * (moves[j][1usize] - previous);
+                    -= T::constant(0.0) * (moves[j][1usize] - previous);
             }
         }
         for j in 0..3usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.001) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.001) * e * e + T::constant(0.0) * d * d;
         }
         for j in 0..3usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
         }
         if !finite(&grad) {
             return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
@@ -4758,37 +2259,29 @@ for VesselKernels<T> {
             states[k] = x;
             let obs = Vessel::observed(&x, &p);
             let e = obs[0usize] - reference.track[k][0usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
+            cost += T::constant(10.0) * e * e;
             let e = obs[1usize] - reference.track[k][1usize];
-            cost += <T as ::mpc_runtime::Scalar>::constant(10.0) * e * e;
-            let v = <T as ::mpc_runtime::Scalar>::constant(-0.3) - obs[2usize];
+            cost += T::constant(10.0) * e * e;
+            let v = T::constant(-0.3) - obs[2usize];
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
             }
-            let v = obs[2usize] - <T as ::mpc_runtime::Scalar>::constant(0.3);
+            let v = obs[2usize] - T::constant(0.3);
             if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost
-                    += <T as ::mpc_runtime::Scalar>::constant(100.0) * v
-                        + <T as ::mpc_runtime::Scalar>::constant(1.0) * v * v;
+                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
             }
         }
         for j in 0..3usize {
             let e = moves[j][0usize] - uref[0usize];
             let d = moves[j][0usize]
                 - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.001) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.001) * e * e + T::constant(0.0) * d * d;
         }
         for j in 0..3usize {
             let e = moves[j][1usize] - uref[1usize];
             let d = moves[j][1usize]
                 - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost
-                += <T as ::mpc_runtime::Scalar>::constant(0.01) * e * e
-                    + <T as ::mpc_runtime::Scalar>::constant(0.0) * d * d;
+            cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
         }
         (cost, states)
     }

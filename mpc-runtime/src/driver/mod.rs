@@ -11,6 +11,8 @@ mod answer;
 mod kernels;
 mod once;
 mod sqp;
+#[cfg(test)]
+mod tests;
 
 pub use answer::{Report, step};
 pub use kernels::{Kernels, QpBackend};

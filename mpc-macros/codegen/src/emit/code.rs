@@ -17,14 +17,21 @@ pub struct StraightLine {
     pub operations: usize,
 }
 
-/// A literal of type `ty` (a `Scalar`).
+/// A literal of type `ty` (a `Scalar`, by its bound: `ty` is a type parameter).
 pub fn constant(ty: &TokenStream, x: f64) -> TokenStream {
     let lit = Literal::f64_unsuffixed(x);
-    quote!(<#ty as ::mpc_runtime::Scalar>::constant(#lit))
+    quote!(#ty::constant(#lit))
+}
+
+/// An index, unsuffixed.
+pub fn index(k: usize) -> Literal {
+    Literal::usize_unsuffixed(k)
 }
 
 /// The code for `outputs`, in scalar type `ty`; `input(k)` is the expression for graph
-/// input `k`. Temporaries are named `{prefix}{id}`.
+/// input `k`. Temporaries are named `{prefix}{id}`; a node used once (and not requested)
+/// is written where it is used instead, so the code has one statement per shared value.
+/// Every operation is the same either way, on the same operands.
 pub fn straight_line(
     g: &Graph,
     outputs: &[Id],
@@ -44,6 +51,25 @@ pub fn straight_line(
             }
         }
     }
+    // Uses of each needed node (a square uses its operand twice); a requested node is kept.
+    let mut uses = vec![0usize; last];
+    for (i, need) in needed.iter().enumerate() {
+        if !need {
+            continue;
+        }
+        let node = g.node(g.id(i));
+        let weight = if matches!(node, Node::Powi(_, 2)) {
+            2
+        } else {
+            1
+        };
+        for child in children(node) {
+            uses[child.index()] += weight;
+        }
+    }
+    for id in outputs {
+        uses[id.index()] += 2;
+    }
     // Denominators of more than one needed division: their reciprocal is taken once and
     // the divisions become products (a division costs several multiplications).
     let mut divisions = vec![0usize; last];
@@ -57,7 +83,7 @@ pub fn straight_line(
     let reciprocal = |id: Id| divisions[id.index()] > 1;
     let r = |id: Id| format_ident!("{}{}_inv", prefix, id.index());
     let t = |id: Id| format_ident!("{}{}", prefix, id.index());
-    let scalar = quote!(::mpc_runtime::Scalar);
+    let mut inlined: Vec<Option<(TokenStream, Class)>> = vec![None; last];
     let mut body = TokenStream::new();
     let mut operations = 0;
     for (i, need) in needed.iter().enumerate() {
@@ -67,64 +93,20 @@ pub fn straight_line(
         if !need || matches!(node, Node::Const(_)) {
             continue;
         }
-        let arg = |a: Id| match g.as_constant(a) {
-            Some(x) => constant(ty, x),
-            None => t(a).into_token_stream(),
+        let arg = |a: Id, at: Position| match (g.as_constant(a), &inlined[a.index()]) {
+            (Some(x), _) => constant(ty, x),
+            (None, Some((code, class))) if class.needs_parentheses(at) => quote!((#code)),
+            (None, Some((code, _))) => code.clone(),
+            (None, None) => t(a).into_token_stream(),
         };
-        let value = match node {
-            Node::Const(_) => unreachable!("skipped above"),
-            Node::Input(k) => input(k),
-            Node::Unary(op, a) => {
-                let a = arg(a);
-                match op {
-                    Unary::Neg => quote!(-#a),
-                    Unary::Sqrt => quote!(#scalar::sqrt(#a)),
-                    Unary::Exp => quote!(#scalar::exp(#a)),
-                    Unary::Ln => quote!(#scalar::ln(#a)),
-                    Unary::Sin => quote!(#scalar::sin(#a)),
-                    Unary::Cos => quote!(#scalar::cos(#a)),
-                    Unary::Tan => quote!(#scalar::tan(#a)),
-                    Unary::Tanh => quote!(#scalar::tanh(#a)),
-                    Unary::Abs => quote!(#scalar::abs(#a)),
-                }
-            }
-            Node::Binary(op, a, b) => {
-                let (na, nb) = (a, b);
-                let (a, b) = (arg(a), arg(b));
-                match op {
-                    Binary::Add => quote!(#a + #b),
-                    Binary::Sub => quote!(#a - #b),
-                    Binary::Mul => quote!(#a * #b),
-                    Binary::Div if reciprocal(nb) => {
-                        let rb = r(nb);
-                        if g.as_constant(na) == Some(1.0) {
-                            quote!(#rb)
-                        } else {
-                            quote!(#a * #rb)
-                        }
-                    }
-                    Binary::Div => quote!(#a / #b),
-                    Binary::Atan2 => quote!(#scalar::atan2(#a, #b)),
-                    Binary::Min => quote!(#scalar::min(#a, #b)),
-                    Binary::Max => quote!(#scalar::max(#a, #b)),
-                }
-            }
-            // A square as the product itself (what the general power reduces to).
-            Node::Powi(a, 2) => {
-                let a = arg(a);
-                quote!(#a * #a)
-            }
-            Node::Powi(a, n) => {
-                let a = arg(a);
-                quote!(#scalar::powi(#a, #n))
-            }
-            Node::Select { a, b, then, other } => {
-                let (a, b, then, other) = (arg(a), arg(b), arg(then), arg(other));
-                quote!(if #scalar::value(#a) >= #scalar::value(#b) { #then } else { #other })
-            }
-        };
+        let recip = |b: Id| reciprocal(b).then(|| r(b));
+        let (value, class) = node_code(g, node, &arg, &recip, input);
         if !matches!(node, Node::Input(_)) {
             operations += 1;
+        }
+        if uses[i] == 1 && !reciprocal(id) {
+            inlined[i] = Some((value, class));
+            continue;
         }
         let name = t(id);
         body.extend(quote!(let #name: #ty = #value;));
@@ -146,6 +128,140 @@ pub fn straight_line(
         body,
         values,
         operations,
+    }
+}
+
+/// How an expression binds, for the parentheses it needs where it is written.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Class {
+    /// A name, an index, a call or a literal.
+    Atom,
+    /// `-a`.
+    Neg,
+    /// `a * b`, `a / b`.
+    Product,
+    /// `a + b`, `a - b`.
+    Sum,
+    /// `if .. { .. } else { .. }`.
+    Select,
+}
+
+/// Where an operand is written.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Position {
+    /// A function's argument, a branch: nothing binds it.
+    Free,
+    /// Of `-`.
+    Negated,
+    /// Left of `+` or `-`.
+    LeftOfSum,
+    /// Right of `+` or `-`.
+    RightOfSum,
+    /// Left of `*` or `/`.
+    LeftOfProduct,
+    /// Right of `*` or `/`.
+    RightOfProduct,
+}
+
+impl Class {
+    /// Whether an expression of this class needs parentheses at `at` to keep its own
+    /// operations and their order (floating point does not reassociate).
+    fn needs_parentheses(self, at: Position) -> bool {
+        use Class::*;
+        match at {
+            Position::Free => false,
+            Position::Negated | Position::RightOfProduct => matches!(self, Sum | Product | Select),
+            Position::LeftOfSum => self == Select,
+            Position::RightOfSum | Position::LeftOfProduct => matches!(self, Sum | Select),
+        }
+    }
+}
+
+/// The expression of one node from its operands' (`arg`, by where they are written), and
+/// how it binds; `reciprocal(b)` names the shared reciprocal of a denominator that has one.
+fn node_code(
+    g: &Graph,
+    node: Node,
+    arg: &dyn Fn(Id, Position) -> TokenStream,
+    reciprocal: &dyn Fn(Id) -> Option<syn::Ident>,
+    input: &dyn Fn(u32) -> TokenStream,
+) -> (TokenStream, Class) {
+    let scalar = quote!(::mpc_runtime::Scalar);
+    let call = |f: &str, a: Id| {
+        let f = format_ident!("{}", f);
+        let a = arg(a, Position::Free);
+        (quote!(#scalar::#f(#a)), Class::Atom)
+    };
+    let pair = |f: &str, a: Id, b: Id| {
+        let f = format_ident!("{}", f);
+        let (a, b) = (arg(a, Position::Free), arg(b, Position::Free));
+        (quote!(#scalar::#f(#a, #b)), Class::Atom)
+    };
+    match node {
+        Node::Const(_) => unreachable!("constants are written where they are used"),
+        Node::Input(k) => (input(k), Class::Atom),
+        Node::Unary(op, a) => match op {
+            Unary::Neg => {
+                let a = arg(a, Position::Negated);
+                (quote!(-#a), Class::Neg)
+            }
+            Unary::Sqrt => call("sqrt", a),
+            Unary::Exp => call("exp", a),
+            Unary::Ln => call("ln", a),
+            Unary::Sin => call("sin", a),
+            Unary::Cos => call("cos", a),
+            Unary::Tan => call("tan", a),
+            Unary::Tanh => call("tanh", a),
+            Unary::Abs => call("abs", a),
+        },
+        Node::Binary(op @ (Binary::Add | Binary::Sub), na, nb) => {
+            let (a, b) = (arg(na, Position::LeftOfSum), arg(nb, Position::RightOfSum));
+            let code = if op == Binary::Add {
+                quote!(#a + #b)
+            } else {
+                quote!(#a - #b)
+            };
+            (code, Class::Sum)
+        }
+        Node::Binary(op @ (Binary::Mul | Binary::Div), na, nb) => {
+            let a = arg(na, Position::LeftOfProduct);
+            match (op, reciprocal(nb)) {
+                (Binary::Div, Some(rb)) if g.as_constant(na) == Some(1.0) => {
+                    (quote!(#rb), Class::Atom)
+                }
+                (Binary::Div, Some(rb)) => (quote!(#a * #rb), Class::Product),
+                (Binary::Div, None) => {
+                    let b = arg(nb, Position::RightOfProduct);
+                    (quote!(#a / #b), Class::Product)
+                }
+                _ => {
+                    let b = arg(nb, Position::RightOfProduct);
+                    (quote!(#a * #b), Class::Product)
+                }
+            }
+        }
+        Node::Binary(Binary::Atan2, a, b) => pair("atan2", a, b),
+        Node::Binary(Binary::Min, a, b) => pair("min", a, b),
+        Node::Binary(_, a, b) => pair("max", a, b),
+        // A square as the product itself (what the general power reduces to).
+        Node::Powi(a, 2) => {
+            let (l, r) = (
+                arg(a, Position::LeftOfProduct),
+                arg(a, Position::RightOfProduct),
+            );
+            (quote!(#l * #r), Class::Product)
+        }
+        Node::Powi(a, n) => {
+            let a = arg(a, Position::Free);
+            (quote!(#scalar::powi(#a, #n)), Class::Atom)
+        }
+        Node::Select { a, b, then, other } => {
+            let [a, b, then, other] = [a, b, then, other].map(|x| arg(x, Position::Free));
+            (
+                quote!(if #scalar::value(#a) >= #scalar::value(#b) { #then } else { #other }),
+                Class::Select,
+            )
+        }
     }
 }
 

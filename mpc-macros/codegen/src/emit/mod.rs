@@ -12,7 +12,7 @@ use quote::{format_ident, quote};
 
 use crate::condense::{Jacobians, Layout, classify};
 use crate::model::{Discretization, Limit, Lowered, Mode, Model, Quantity, WarmStart};
-use code::straight_line;
+use code::{index, straight_line};
 
 pub use code::StraightLine;
 pub use stubs::stubs;
@@ -214,15 +214,16 @@ impl ModelFunctions {
             move |k: u32| {
                 let k = k as usize;
                 if k < ns {
+                    let k = index(k);
                     quote!(x[#k])
                 } else if k < ns + nu {
-                    let k = k - ns;
+                    let k = index(k - ns);
                     quote!(u[#k])
                 } else if k < ns + nu + np {
-                    let k = k - ns - nu;
+                    let k = index(k - ns - nu);
                     quote!(p[#k])
                 } else {
-                    let k = k - first_field;
+                    let k = index(k - first_field);
                     quote!(e[#k])
                 }
             }

@@ -10,7 +10,7 @@
 use proc_macro2::TokenStream;
 use quote::{format_ident, quote};
 
-use super::code::{constant, straight_line};
+use super::code::{constant, index, straight_line};
 use super::{ModelFunctions, type_name};
 use crate::condense::{Condenser, Entry, Layout, Running, SoftRow, StageInputs, lower_index};
 use crate::model::{Limit, Mode, Model, WarmStart};
@@ -46,7 +46,7 @@ enum Stage {
 impl quote::ToTokens for Stage {
     fn to_tokens(&self, tokens: &mut TokenStream) {
         match self {
-            Stage::At(k) => k.to_tokens(tokens),
+            Stage::At(k) => index(*k).to_tokens(tokens),
             Stage::Loop => format_ident!("k").to_tokens(tokens),
         }
     }
@@ -177,29 +177,63 @@ impl<'a> Graph<'a> {
     fn expression(&self, k: u32) -> TokenStream {
         let one = quote!(<T as ::mpc_runtime::Real>::ONE);
         let zero = quote!(<T as ::mpc_runtime::Real>::ZERO);
-        let last = self.c.layout.nc - 1;
+        let last = index(self.c.layout.nc - 1);
+        let nu = self.c.layout.nu;
         match self.sources[k as usize] {
             Source::Ubar(c) => {
-                let (j, i) = (c / self.c.layout.nu, c % self.c.layout.nu);
+                let (j, i) = (index(c / nu), index(c % nu));
                 quote!(moves[#j][#i])
             }
-            Source::Uref(i) => quote!(uref[#i]),
-            Source::Uprev(i) => quote!(uprev[#i]),
-            Source::Jac(s, i) => quote!(self.jac[#s][#i]),
-            Source::Obs(s, i) => quote!(self.obs[#s][#i]),
-            Source::ObsJac(s, i) => quote!(self.obs_jac[#s][#i]),
-            Source::Ref(s, c) => quote!(reference.track[#s][#c]),
-            Source::Sens(i, c) => quote!(self.sens[#i][#c]),
-            Source::Curv(i, e) => quote!(self.curv[#i][#e]),
-            Source::H(a, b) => quote!(self.hsum[#a][#b]),
-            Source::G(a) => quote!(self.gsum[#a]),
-            Source::Applies(j) => quote!(if k.min(#last) == #j { #one } else { #zero }),
+            Source::Uref(i) => {
+                let i = index(i);
+                quote!(uref[#i])
+            }
+            Source::Uprev(i) => {
+                let i = index(i);
+                quote!(uprev[#i])
+            }
+            Source::Jac(s, i) => {
+                let i = index(i);
+                quote!(self.jac[#s][#i])
+            }
+            Source::Obs(s, i) => {
+                let i = index(i);
+                quote!(self.obs[#s][#i])
+            }
+            Source::ObsJac(s, i) => {
+                let i = index(i);
+                quote!(self.obs_jac[#s][#i])
+            }
+            Source::Ref(s, c) => {
+                let c = index(c);
+                quote!(reference.track[#s][#c])
+            }
+            Source::Sens(i, c) => {
+                let (i, c) = (index(i), index(c));
+                quote!(self.sens[#i][#c])
+            }
+            Source::Curv(i, e) => {
+                let (i, e) = (index(i), index(e));
+                quote!(self.curv[#i][#e])
+            }
+            Source::H(a, b) => {
+                let (a, b) = (index(a), index(b));
+                quote!(self.hsum[#a][#b])
+            }
+            Source::G(a) => {
+                let a = index(a);
+                quote!(self.gsum[#a])
+            }
+            Source::Applies(j) => {
+                let j = index(j);
+                quote!(if k.min(#last) == #j { #one } else { #zero })
+            }
             Source::PenH(s, j, i) => {
-                let f = format_ident!("pen{}_h", j);
+                let (f, i) = (format_ident!("pen{}_h", j), index(i));
                 quote!(self.#f[#s][#i])
             }
             Source::PenG(s, j, i) => {
-                let f = format_ident!("pen{}_g", j);
+                let (f, i) = (format_ident!("pen{}_g", j), index(i));
                 quote!(self.#f[#s][#i])
             }
         }
@@ -255,15 +289,17 @@ fn qp_stores(
     if with_h {
         for a in 0..layout.nuc {
             for b in 0..=a {
+                let (ia, ib) = (index(a), index(b));
                 stores.push(Store {
                     id: run.h[lower_index(a, b)],
-                    place: quote!(qp.h[#a][#b]),
-                    mirror: (a != b).then(|| quote!(qp.h[#b][#a])),
+                    place: quote!(qp.h[#ia][#ib]),
+                    mirror: (a != b).then(|| quote!(qp.h[#ib][#ia])),
                 });
             }
         }
     }
     for (a, id) in run.g.iter().enumerate() {
+        let a = index(a);
         stores.push(Store {
             id: *id,
             place: quote!(qp.g[#a]),
@@ -280,10 +316,11 @@ fn row_stores(layout: &Layout, rows: &[(TokenStream, Vec<SoftRow>)], coeffs: boo
     let mut stores = Vec::new();
     for (k, stage_rows) in rows {
         for (s, row) in stage_rows.iter().enumerate() {
-            let base = s * np;
+            let base = index(s * np);
             let r = quote!(#base + #k);
             if coeffs {
                 for (c, id) in row.coeffs.iter().enumerate() {
+                    let c = index(c);
                     stores.push(Store {
                         id: *id,
                         place: quote!(qp.a[#r][#c]),
@@ -335,7 +372,8 @@ fn unrolled<'a>(
         let input = g.stage_inputs(f, Stage::At(k), applies, k + 1 == layout.np);
         let (next, stage_rows) = g.c.stage(&input, &run);
         run = next;
-        rows.push((quote!(#k), stage_rows));
+        let stage = index(k);
+        rows.push((quote!(#stage), stage_rows));
     }
     (g, run, rows)
 }
