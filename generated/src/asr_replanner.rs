@@ -196,9 +196,8 @@ impl<S: Copy + Default> AsrReplannerReference<S> {
 pub type AsrReplannerStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
     AsrReplannerInput<T>,
-    AsrReplannerState<T>,
+    [AsrReplannerState<T>; 15usize],
     2usize,
-    15usize,
     0usize,
 >;
 impl AsrReplanner {
@@ -208,14 +207,14 @@ impl AsrReplanner {
     pub const INPUTS: usize = 1usize;
     /// Number of scalar run-time parameters.
     pub const PARAMS: usize = 4usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 0usize;
     /// Prediction horizon `Np`.
     pub const HORIZON: usize = 15usize;
     /// Control moves `Nc` (the last one held to `Np`).
     pub const MOVES: usize = 2usize;
     /// Columns of the reference window.
     pub const REFERENCE: usize = 3usize;
+    /// Number of declared outputs.
+    pub const OUTPUTS: usize = 0usize;
     /// Slack variables (one per soft bound, side and stage).
     pub const SLACKS: usize = 0usize;
     /// Variables of the condensed QP: the moves, then the slacks.

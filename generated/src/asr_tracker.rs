@@ -201,9 +201,8 @@ impl<S: Copy + Default> AsrTrackerReference<S> {
 pub type AsrTrackerStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
     AsrTrackerInput<T>,
-    AsrTrackerState<T>,
+    [AsrTrackerState<T>; 20usize],
     2usize,
-    20usize,
     80usize,
 >;
 impl AsrTracker {
@@ -213,14 +212,14 @@ impl AsrTracker {
     pub const INPUTS: usize = 4usize;
     /// Number of scalar run-time parameters.
     pub const PARAMS: usize = 1usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 1usize;
     /// Prediction horizon `Np`.
     pub const HORIZON: usize = 20usize;
     /// Control moves `Nc` (the last one held to `Np`).
     pub const MOVES: usize = 2usize;
     /// Columns of the reference window.
     pub const REFERENCE: usize = 3usize;
+    /// Number of declared outputs.
+    pub const OUTPUTS: usize = 1usize;
     /// Slack variables (one per soft bound, side and stage).
     pub const SLACKS: usize = 80usize;
     /// Variables of the condensed QP: the moves, then the slacks.
@@ -4442,9 +4441,8 @@ impl<S: Copy + Default> AsrTrackerUnrolledReference<S> {
 pub type AsrTrackerUnrolledStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
     AsrTrackerUnrolledInput<T>,
-    AsrTrackerUnrolledState<T>,
+    [AsrTrackerUnrolledState<T>; 20usize],
     2usize,
-    20usize,
     80usize,
 >;
 impl AsrTrackerUnrolled {
@@ -4454,14 +4452,14 @@ impl AsrTrackerUnrolled {
     pub const INPUTS: usize = 4usize;
     /// Number of scalar run-time parameters.
     pub const PARAMS: usize = 1usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 1usize;
     /// Prediction horizon `Np`.
     pub const HORIZON: usize = 20usize;
     /// Control moves `Nc` (the last one held to `Np`).
     pub const MOVES: usize = 2usize;
     /// Columns of the reference window.
     pub const REFERENCE: usize = 3usize;
+    /// Number of declared outputs.
+    pub const OUTPUTS: usize = 1usize;
     /// Slack variables (one per soft bound, side and stage).
     pub const SLACKS: usize = 80usize;
     /// Variables of the condensed QP: the moves, then the slacks.

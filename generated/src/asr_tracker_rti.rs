@@ -171,9 +171,8 @@ impl<S: Copy + Default> AsrTrackerRtiReference<S> {
 pub type AsrTrackerRtiStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
     AsrTrackerRtiInput<T>,
-    AsrTrackerRtiState<T>,
+    [AsrTrackerRtiState<T>; 20usize],
     2usize,
-    20usize,
     80usize,
 >;
 impl AsrTrackerRti {
@@ -183,14 +182,14 @@ impl AsrTrackerRti {
     pub const INPUTS: usize = 4usize;
     /// Number of scalar run-time parameters.
     pub const PARAMS: usize = 4usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 0usize;
     /// Prediction horizon `Np`.
     pub const HORIZON: usize = 20usize;
     /// Control moves `Nc` (the last one held to `Np`).
     pub const MOVES: usize = 2usize;
     /// Columns of the reference window.
     pub const REFERENCE: usize = 3usize;
+    /// Number of declared outputs.
+    pub const OUTPUTS: usize = 0usize;
     /// Slack variables (one per soft bound, side and stage).
     pub const SLACKS: usize = 80usize;
     /// Variables of the condensed QP: the moves, then the slacks.

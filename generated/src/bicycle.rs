@@ -148,9 +148,8 @@ impl<S: Copy + Default> BicycleReference<S> {
 pub type BicycleStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
     BicycleInput<T>,
-    BicycleState<T>,
+    [BicycleState<T>; 15usize],
     3usize,
-    15usize,
     0usize,
 >;
 impl Bicycle {
@@ -160,14 +159,14 @@ impl Bicycle {
     pub const INPUTS: usize = 2usize;
     /// Number of scalar run-time parameters.
     pub const PARAMS: usize = 0usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 0usize;
     /// Prediction horizon `Np`.
     pub const HORIZON: usize = 15usize;
     /// Control moves `Nc` (the last one held to `Np`).
     pub const MOVES: usize = 3usize;
     /// Columns of the reference window.
     pub const REFERENCE: usize = 4usize;
+    /// Number of declared outputs.
+    pub const OUTPUTS: usize = 0usize;
     /// Slack variables (one per soft bound, side and stage).
     pub const SLACKS: usize = 0usize;
     /// Variables of the condensed QP: the moves, then the slacks.

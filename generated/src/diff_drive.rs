@@ -146,9 +146,8 @@ impl<S: Copy + Default> DiffDriveReference<S> {
 pub type DiffDriveStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
     DiffDriveInput<T>,
-    DiffDriveState<T>,
+    [DiffDriveState<T>; 20usize],
     3usize,
-    20usize,
     0usize,
 >;
 impl DiffDrive {
@@ -158,14 +157,14 @@ impl DiffDrive {
     pub const INPUTS: usize = 2usize;
     /// Number of scalar run-time parameters.
     pub const PARAMS: usize = 0usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 0usize;
     /// Prediction horizon `Np`.
     pub const HORIZON: usize = 20usize;
     /// Control moves `Nc` (the last one held to `Np`).
     pub const MOVES: usize = 3usize;
     /// Columns of the reference window.
     pub const REFERENCE: usize = 3usize;
+    /// Number of declared outputs.
+    pub const OUTPUTS: usize = 0usize;
     /// Slack variables (one per soft bound, side and stage).
     pub const SLACKS: usize = 0usize;
     /// Variables of the condensed QP: the moves, then the slacks.

@@ -137,9 +137,8 @@ impl<S: Copy + Default> DoubleIntegratorReference<S> {
 pub type DoubleIntegratorStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
     DoubleIntegratorInput<T>,
-    DoubleIntegratorState<T>,
+    [DoubleIntegratorState<T>; 20usize],
     4usize,
-    20usize,
     0usize,
 >;
 impl DoubleIntegrator {
@@ -149,14 +148,14 @@ impl DoubleIntegrator {
     pub const INPUTS: usize = 1usize;
     /// Number of scalar run-time parameters.
     pub const PARAMS: usize = 0usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 0usize;
     /// Prediction horizon `Np`.
     pub const HORIZON: usize = 20usize;
     /// Control moves `Nc` (the last one held to `Np`).
     pub const MOVES: usize = 4usize;
     /// Columns of the reference window.
     pub const REFERENCE: usize = 2usize;
+    /// Number of declared outputs.
+    pub const OUTPUTS: usize = 0usize;
     /// Slack variables (one per soft bound, side and stage).
     pub const SLACKS: usize = 0usize;
     /// Variables of the condensed QP: the moves, then the slacks.

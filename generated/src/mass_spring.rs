@@ -143,9 +143,8 @@ impl<S: Copy + Default> MassSpringReference<S> {
 pub type MassSpringStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
     MassSpringInput<T>,
-    MassSpringState<T>,
+    [MassSpringState<T>; 15usize],
     3usize,
-    15usize,
     45usize,
 >;
 impl MassSpring {
@@ -155,14 +154,14 @@ impl MassSpring {
     pub const INPUTS: usize = 1usize;
     /// Number of scalar run-time parameters.
     pub const PARAMS: usize = 2usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 1usize;
     /// Prediction horizon `Np`.
     pub const HORIZON: usize = 15usize;
     /// Control moves `Nc` (the last one held to `Np`).
     pub const MOVES: usize = 3usize;
     /// Columns of the reference window.
     pub const REFERENCE: usize = 1usize;
+    /// Number of declared outputs.
+    pub const OUTPUTS: usize = 1usize;
     /// Slack variables (one per soft bound, side and stage).
     pub const SLACKS: usize = 45usize;
     /// Variables of the condensed QP: the moves, then the slacks.

@@ -137,9 +137,8 @@ impl<S: Copy + Default> MassSpringDamperReference<S> {
 pub type MassSpringDamperStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
     MassSpringDamperInput<T>,
-    MassSpringDamperState<T>,
+    [MassSpringDamperState<T>; 30usize],
     4usize,
-    30usize,
     60usize,
 >;
 impl MassSpringDamper {
@@ -149,14 +148,14 @@ impl MassSpringDamper {
     pub const INPUTS: usize = 1usize;
     /// Number of scalar run-time parameters.
     pub const PARAMS: usize = 0usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 0usize;
     /// Prediction horizon `Np`.
     pub const HORIZON: usize = 30usize;
     /// Control moves `Nc` (the last one held to `Np`).
     pub const MOVES: usize = 4usize;
     /// Columns of the reference window.
     pub const REFERENCE: usize = 2usize;
+    /// Number of declared outputs.
+    pub const OUTPUTS: usize = 0usize;
     /// Slack variables (one per soft bound, side and stage).
     pub const SLACKS: usize = 60usize;
     /// Variables of the condensed QP: the moves, then the slacks.

@@ -184,9 +184,8 @@ impl<S: Copy + Default> ObstacleUnicycleReference<S> {
 pub type ObstacleUnicycleStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
     ObstacleUnicycleInput<T>,
-    ObstacleUnicycleState<T>,
+    [ObstacleUnicycleState<T>; 15usize],
     3usize,
-    15usize,
     0usize,
 >;
 impl ObstacleUnicycle {
@@ -196,14 +195,14 @@ impl ObstacleUnicycle {
     pub const INPUTS: usize = 2usize;
     /// Number of scalar run-time parameters.
     pub const PARAMS: usize = 0usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 0usize;
     /// Prediction horizon `Np`.
     pub const HORIZON: usize = 15usize;
     /// Control moves `Nc` (the last one held to `Np`).
     pub const MOVES: usize = 3usize;
     /// Columns of the reference window.
     pub const REFERENCE: usize = 2usize;
+    /// Number of declared outputs.
+    pub const OUTPUTS: usize = 0usize;
     /// Slack variables (one per soft bound, side and stage).
     pub const SLACKS: usize = 0usize;
     /// Variables of the condensed QP: the moves, then the slacks.
@@ -2354,9 +2353,8 @@ impl<S: Copy + Default> ObstacleUnicycleExactReference<S> {
 pub type ObstacleUnicycleExactStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
     ObstacleUnicycleExactInput<T>,
-    ObstacleUnicycleExactState<T>,
+    [ObstacleUnicycleExactState<T>; 15usize],
     3usize,
-    15usize,
     0usize,
 >;
 impl ObstacleUnicycleExact {
@@ -2366,14 +2364,14 @@ impl ObstacleUnicycleExact {
     pub const INPUTS: usize = 2usize;
     /// Number of scalar run-time parameters.
     pub const PARAMS: usize = 0usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 0usize;
     /// Prediction horizon `Np`.
     pub const HORIZON: usize = 15usize;
     /// Control moves `Nc` (the last one held to `Np`).
     pub const MOVES: usize = 3usize;
     /// Columns of the reference window.
     pub const REFERENCE: usize = 2usize;
+    /// Number of declared outputs.
+    pub const OUTPUTS: usize = 0usize;
     /// Slack variables (one per soft bound, side and stage).
     pub const SLACKS: usize = 0usize;
     /// Variables of the condensed QP: the moves, then the slacks.

@@ -154,9 +154,8 @@ impl<S: Copy + Default> QuadrotorReference<S> {
 pub type QuadrotorStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
     QuadrotorInput<T>,
-    QuadrotorState<T>,
+    [QuadrotorState<T>; 20usize],
     3usize,
-    20usize,
     40usize,
 >;
 impl Quadrotor {
@@ -166,14 +165,14 @@ impl Quadrotor {
     pub const INPUTS: usize = 2usize;
     /// Number of scalar run-time parameters.
     pub const PARAMS: usize = 0usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 0usize;
     /// Prediction horizon `Np`.
     pub const HORIZON: usize = 20usize;
     /// Control moves `Nc` (the last one held to `Np`).
     pub const MOVES: usize = 3usize;
     /// Columns of the reference window.
     pub const REFERENCE: usize = 6usize;
+    /// Number of declared outputs.
+    pub const OUTPUTS: usize = 0usize;
     /// Slack variables (one per soft bound, side and stage).
     pub const SLACKS: usize = 40usize;
     /// Variables of the condensed QP: the moves, then the slacks.

@@ -140,9 +140,8 @@ impl<S: Copy + Default> RateLimitedReference<S> {
 pub type RateLimitedStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
     RateLimitedInput<T>,
-    RateLimitedState<T>,
+    [RateLimitedState<T>; 12usize],
     4usize,
-    12usize,
     0usize,
 >;
 impl RateLimited {
@@ -152,14 +151,14 @@ impl RateLimited {
     pub const INPUTS: usize = 2usize;
     /// Number of scalar run-time parameters.
     pub const PARAMS: usize = 1usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 0usize;
     /// Prediction horizon `Np`.
     pub const HORIZON: usize = 12usize;
     /// Control moves `Nc` (the last one held to `Np`).
     pub const MOVES: usize = 4usize;
     /// Columns of the reference window.
     pub const REFERENCE: usize = 2usize;
+    /// Number of declared outputs.
+    pub const OUTPUTS: usize = 0usize;
     /// Slack variables (one per soft bound, side and stage).
     pub const SLACKS: usize = 0usize;
     /// Variables of the condensed QP: the moves, then the slacks.

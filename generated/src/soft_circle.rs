@@ -152,9 +152,8 @@ impl<S: Copy + Default> SoftCircleReference<S> {
 pub type SoftCircleStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
     SoftCircleInput<T>,
-    SoftCircleState<T>,
+    [SoftCircleState<T>; 12usize],
     3usize,
-    12usize,
     12usize,
 >;
 impl SoftCircle {
@@ -164,14 +163,14 @@ impl SoftCircle {
     pub const INPUTS: usize = 2usize;
     /// Number of scalar run-time parameters.
     pub const PARAMS: usize = 3usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 1usize;
     /// Prediction horizon `Np`.
     pub const HORIZON: usize = 12usize;
     /// Control moves `Nc` (the last one held to `Np`).
     pub const MOVES: usize = 3usize;
     /// Columns of the reference window.
     pub const REFERENCE: usize = 2usize;
+    /// Number of declared outputs.
+    pub const OUTPUTS: usize = 1usize;
     /// Slack variables (one per soft bound, side and stage).
     pub const SLACKS: usize = 12usize;
     /// Variables of the condensed QP: the moves, then the slacks.

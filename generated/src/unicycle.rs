@@ -145,9 +145,8 @@ impl<S: Copy + Default> UnicycleReference<S> {
 pub type UnicycleStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
     UnicycleInput<T>,
-    UnicycleState<T>,
+    [UnicycleState<T>; 15usize],
     3usize,
-    15usize,
     0usize,
 >;
 impl Unicycle {
@@ -157,14 +156,14 @@ impl Unicycle {
     pub const INPUTS: usize = 2usize;
     /// Number of scalar run-time parameters.
     pub const PARAMS: usize = 0usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 2usize;
     /// Prediction horizon `Np`.
     pub const HORIZON: usize = 15usize;
     /// Control moves `Nc` (the last one held to `Np`).
     pub const MOVES: usize = 3usize;
     /// Columns of the reference window.
     pub const REFERENCE: usize = 3usize;
+    /// Number of declared outputs.
+    pub const OUTPUTS: usize = 2usize;
     /// Slack variables (one per soft bound, side and stage).
     pub const SLACKS: usize = 0usize;
     /// Variables of the condensed QP: the moves, then the slacks.
@@ -1938,9 +1937,8 @@ impl<S: Copy + Default> UnicycleLoopedReference<S> {
 pub type UnicycleLoopedStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
     UnicycleLoopedInput<T>,
-    UnicycleLoopedState<T>,
+    [UnicycleLoopedState<T>; 15usize],
     3usize,
-    15usize,
     0usize,
 >;
 impl UnicycleLooped {
@@ -1950,14 +1948,14 @@ impl UnicycleLooped {
     pub const INPUTS: usize = 2usize;
     /// Number of scalar run-time parameters.
     pub const PARAMS: usize = 0usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 2usize;
     /// Prediction horizon `Np`.
     pub const HORIZON: usize = 15usize;
     /// Control moves `Nc` (the last one held to `Np`).
     pub const MOVES: usize = 3usize;
     /// Columns of the reference window.
     pub const REFERENCE: usize = 3usize;
+    /// Number of declared outputs.
+    pub const OUTPUTS: usize = 2usize;
     /// Slack variables (one per soft bound, side and stage).
     pub const SLACKS: usize = 0usize;
     /// Variables of the condensed QP: the moves, then the slacks.

@@ -161,9 +161,8 @@ impl<S: Copy + Default> VesselReference<S> {
 pub type VesselStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
     VesselInput<T>,
-    VesselState<T>,
+    [VesselState<T>; 25usize],
     3usize,
-    25usize,
     50usize,
 >;
 impl Vessel {
@@ -173,14 +172,14 @@ impl Vessel {
     pub const INPUTS: usize = 2usize;
     /// Number of scalar run-time parameters.
     pub const PARAMS: usize = 2usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 0usize;
     /// Prediction horizon `Np`.
     pub const HORIZON: usize = 25usize;
     /// Control moves `Nc` (the last one held to `Np`).
     pub const MOVES: usize = 3usize;
     /// Columns of the reference window.
     pub const REFERENCE: usize = 2usize;
+    /// Number of declared outputs.
+    pub const OUTPUTS: usize = 0usize;
     /// Slack variables (one per soft bound, side and stage).
     pub const SLACKS: usize = 50usize;
     /// Variables of the condensed QP: the moves, then the slacks.

@@ -332,16 +332,17 @@ pub trait Record<T, const N: usize>: Copy {
 }
 
 /// The answer of a generated controller's `solve` (each controller names its own as
-/// `{Controller}Step`, with its input record `I`, its state record `X`, its `NC` moves, its
-/// horizon `NP` and its `NSL` slacks).
+/// `{Controller}Step`: its input record `I`, its predicted states `S` (`[State; Np]`), its
+/// `NC` moves and its `NSL` slacks). The runtime's driver answers in arrays (`I = [T; NU]`,
+/// `S = [[T; NS]; NP]`) before the records are put in.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Step<T, I, X, const NC: usize, const NP: usize, const NSL: usize> {
+pub struct Step<T, I, S, const NC: usize, const NSL: usize> {
     /// The input to apply now: the first move.
     pub input: I,
     /// All moves; the last is held to the end of the horizon.
     pub moves: [I; NC],
     /// The predicted states `x_1 .. x_Np`: the model simulated under the moves.
-    pub states: [X; NP],
+    pub states: S,
     /// The slacks of the soft bounds (bound, side, then stage order).
     pub slacks: [T; NSL],
     /// The objective of the returned moves (the model simulated).

@@ -55,72 +55,34 @@ pub(crate) enum AnswerAt {
     QpSolution,
 }
 
-/// A solve's answer in flat arrays, as [`step`] turns it into the controller's `Step`.
-#[derive(Clone, Copy, Debug)]
-pub struct Report<T, S, const NU: usize, const NC: usize, const N: usize> {
-    /// The moves, on the hard bounds.
-    pub moves: [[T; NU]; NC],
-    /// The predicted states under them.
-    pub states: S,
-    /// The QP point whose entries after the moves are the slacks.
-    pub point: [T; N],
-    /// The objective of the moves.
-    pub objective: T,
-    /// QPs solved.
-    pub iterations: usize,
-    /// QP working-set changes.
-    pub qp_iterations: usize,
-    /// The scaled KKT residual.
-    pub kkt_residual: T,
-    /// The last line-search step.
-    pub step_length: T,
-    /// How the solve ended.
-    pub status: Status,
-    /// The largest violation of an increment row.
-    pub max_row_violation: T,
-    /// How far the moves were moved onto the hard bounds.
-    pub bound_projection: T,
-    /// Arithmetic operations of the solve.
-    pub operations: usize,
-}
+/// The driver's answer: a [`Step`] in arrays.
+pub type Answer<T, S, const NU: usize, const NC: usize, const NSL: usize> =
+    Step<T, [T; NU], S, NC, NSL>;
 
-/// The controller's `Step` from a [`Report`]: the moves and states as its records, the
-/// `NSL` slacks after the moves.
-#[allow(clippy::type_complexity)]
-pub fn step<
-    T,
-    I,
-    X,
-    const NU: usize,
-    const NC: usize,
-    const NS: usize,
-    const NP: usize,
-    const NSL: usize,
-    const N: usize,
->(
-    report: Report<T, [[T; NS]; NP], NU, NC, N>,
-) -> Step<T, I, X, NC, NP, NSL>
+/// The controller's `Step` from the driver's: the moves and states as its records.
+pub fn step<T, I, X, const NU: usize, const NC: usize, const NS: usize, const NP: usize, const NSL: usize>(
+    answer: Answer<T, [[T; NS]; NP], NU, NC, NSL>,
+) -> Step<T, I, [X; NP], NC, NSL>
 where
     T: Real,
     I: Record<T, NU>,
     X: Record<T, NS>,
 {
-    const { assert!(N == NU * NC + NSL) };
-    let r = report;
+    let a = answer;
     Step {
-        input: I::from_array(r.moves[0]),
-        moves: r.moves.map(I::from_array),
-        states: r.states.map(X::from_array),
-        slacks: core::array::from_fn(|s| r.point[NU * NC + s]),
-        objective: r.objective,
-        iterations: r.iterations,
-        qp_iterations: r.qp_iterations,
-        kkt_residual: r.kkt_residual,
-        step_length: r.step_length,
-        status: r.status,
-        max_row_violation: r.max_row_violation,
-        bound_projection: r.bound_projection,
-        operations: r.operations,
+        input: I::from_array(a.input),
+        moves: a.moves.map(I::from_array),
+        states: a.states.map(X::from_array),
+        slacks: a.slacks,
+        objective: a.objective,
+        iterations: a.iterations,
+        qp_iterations: a.qp_iterations,
+        kkt_residual: a.kkt_residual,
+        step_length: a.step_length,
+        status: a.status,
+        max_row_violation: a.max_row_violation,
+        bound_projection: a.bound_projection,
+        operations: a.operations,
     }
 }
 
@@ -136,7 +98,7 @@ where
     /// rows), move by move within the increment limits; the states and objective of the
     /// last linearisation unless the projection moved the moves (or `ubar` is a QP's answer,
     /// not a linearised point); the slacks of `at`.
-    pub(crate) fn answer(
+    pub(crate) fn answer<const NSL: usize>(
         &mut self,
         mut run: Run<T>,
         at: AnswerAt,
@@ -144,7 +106,8 @@ where
         state: &K::State,
         reference: &K::Reference,
         params: &K::Params,
-    ) -> Report<T, K::States, NU, NC, N> {
+    ) -> Answer<T, K::States, NU, NC, NSL> {
+        const { assert!(NUC + NSL == N) };
         let limits = K::increment_limits(params);
         let mut bound_projection = T::ZERO;
         for j in 0..NC {
@@ -170,10 +133,11 @@ where
             (run.merit, self.kernels.states())
         };
         self.keep_start(warm_start);
-        Report {
+        Step {
+            input: self.moves[0],
             moves: self.moves,
             states,
-            point,
+            slacks: core::array::from_fn(|s| point[NUC + s]),
             objective,
             iterations: run.iterations,
             qp_iterations: run.qp_iterations,

@@ -129,56 +129,38 @@ pub trait QpBackend<T, const N: usize, const M: usize>: Default {
     fn forget(&mut self);
 }
 
-impl<T: Real, const N: usize, const M: usize> QpBackend<T, N, M> for DenseQpSolver<T, N, M> {
-    type WorkingSet = ActiveSet<N, M>;
-    fn solve_qp(
-        &mut self,
-        qp: &QpProblem<T, N, M>,
-        factor: Option<&QpFactor<T, N>>,
-    ) -> &QpSolution<T, N, M> {
-        match factor {
-            Some(f) => self.solve_factored(qp, f, Start::Previous),
-            None => self.solve(qp, Start::Previous),
+/// The two solvers have the same methods under their own names.
+macro_rules! qp_backend {
+    ($solver:ty, $set:ty, $($k:ident),*) => {
+        impl<T: Real, const N: usize, $(const $k: usize,)* const M: usize> QpBackend<T, N, M>
+            for $solver
+        {
+            type WorkingSet = $set;
+            fn solve_qp(
+                &mut self,
+                qp: &QpProblem<T, N, M>,
+                factor: Option<&QpFactor<T, N>>,
+            ) -> &QpSolution<T, N, M> {
+                match factor {
+                    Some(f) => self.solve_factored(qp, f, Start::Previous),
+                    None => self.solve(qp, Start::Previous),
+                }
+            }
+            fn qp_operations(&self) -> usize {
+                self.operations()
+            }
+            fn working_set(&self) -> Self::WorkingSet {
+                self.warm_start()
+            }
+            fn restore_working_set(&mut self, set: &Self::WorkingSet) {
+                self.restore_warm_start(set);
+            }
+            fn forget(&mut self) {
+                self.reset();
+            }
         }
-    }
-    fn qp_operations(&self) -> usize {
-        self.operations()
-    }
-    fn working_set(&self) -> Self::WorkingSet {
-        self.warm_start()
-    }
-    fn restore_working_set(&mut self, set: &Self::WorkingSet) {
-        self.restore_warm_start(set);
-    }
-    fn forget(&mut self) {
-        self.reset();
-    }
+    };
 }
 
-impl<T: Real, const N: usize, const K: usize, const M: usize> QpBackend<T, N, M>
-    for SoftQpSolver<T, N, K, M>
-{
-    type WorkingSet = SoftWarmStart<N, K, M>;
-    fn solve_qp(
-        &mut self,
-        qp: &QpProblem<T, N, M>,
-        factor: Option<&QpFactor<T, N>>,
-    ) -> &QpSolution<T, N, M> {
-        match factor {
-            Some(f) => self.solve_factored(qp, f, Start::Previous),
-            None => self.solve(qp, Start::Previous),
-        }
-    }
-    fn qp_operations(&self) -> usize {
-        self.operations()
-    }
-    fn working_set(&self) -> Self::WorkingSet {
-        self.warm_start()
-    }
-    fn restore_working_set(&mut self, set: &Self::WorkingSet) {
-        self.restore_warm_start(set);
-    }
-    fn forget(&mut self) {
-        self.reset();
-    }
-}
+qp_backend!(DenseQpSolver<T, N, M>, ActiveSet<N, M>,);
+qp_backend!(SoftQpSolver<T, N, K, M>, SoftWarmStart<N, K, M>, K);

@@ -14,7 +14,7 @@ mod sqp;
 #[cfg(test)]
 mod tests;
 
-pub use answer::{Report, step};
+pub use answer::{Answer, step};
 pub use kernels::{Kernels, QpBackend};
 pub use sqp::SqpSettings;
 

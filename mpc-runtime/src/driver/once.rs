@@ -1,7 +1,7 @@
 //! One QP per call (modes `qp`, `ltv`, `rti`): the model linearised along the warm start,
 //! condensed, and the QP's answer taken whole (one real-time iteration).
 
-use super::answer::{AnswerAt, Report, Run};
+use super::answer::{Answer, AnswerAt, Run};
 use super::{Kernels, QpBackend, Solver};
 use crate::mpc::{SolveError, WarmStart};
 use crate::qp::QpStatus;
@@ -18,13 +18,13 @@ where
     /// (exact for a linear model), its answer taken whole; the KKT residual is that of the
     /// linearisation point. The next start is the answer as `warm_start` takes it. An
     /// unusable argument or outcome is an `Err` and leaves the solver as it was.
-    pub fn solve_once(
+    pub fn solve_once<const NSL: usize>(
         &mut self,
         warm_start: WarmStart,
         state: &K::State,
         reference: &K::Reference,
         params: &K::Params,
-    ) -> Result<Report<T, K::States, NU, NC, N>, SolveError> {
+    ) -> Result<Answer<T, K::States, NU, NC, NSL>, SolveError> {
         K::check(state, reference, params)?;
         let set = self.begin();
         let merit = match self.linearize_at(state, reference, params) {

@@ -2,7 +2,7 @@
 //! the QP of the current linearisation and backtracks along its step on the objective
 //! (Armijo), until the scaled KKT residual is below the tolerance.
 
-use super::answer::{AnswerAt, Report, Run};
+use super::answer::{Answer, AnswerAt, Run};
 use super::{Kernels, QpBackend, Solver};
 use crate::mpc::{SolveError, WarmStart};
 use crate::qp::QpSolution;
@@ -55,13 +55,13 @@ where
     /// Solves one step by SQP from the moves the solve starts from: up to `max_iter` QPs,
     /// each followed by a backtracking line search, until the scaled KKT residual is at most
     /// `tol`. An unusable argument or outcome is an `Err` and leaves the solver as it was.
-    pub fn solve_sqp(
+    pub fn solve_sqp<const NSL: usize>(
         &mut self,
         settings: &SqpSettings,
         state: &K::State,
         reference: &K::Reference,
         params: &K::Params,
-    ) -> Result<Report<T, K::States, NU, NC, N>, SolveError> {
+    ) -> Result<Answer<T, K::States, NU, NC, NSL>, SolveError> {
         K::check(state, reference, params)?;
         let set = self.begin();
         let merit = match self.linearize_at(state, reference, params) {

@@ -149,7 +149,7 @@ fn sqp_converges_to_the_minimum_of_the_valley() {
     for a in [1.0, -0.5, 0.7] {
         let mut s = GaussNewton::new(Valley::new());
         s.set_start(START);
-        let r = s.solve_sqp(&SQP, &0.0, &a, &()).expect("the valley solves");
+        let r = s.solve_sqp::<0>(&SQP, &0.0, &a, &()).expect("the valley solves");
         assert_eq!(r.status, Status::Converged, "a = {a}");
         assert!(r.kkt_residual <= 1e-10, "a = {a}: KKT {:e}", r.kkt_residual);
         assert!(near(&r.moves, [a, a * a], 1e-8), "a = {a}: {:?}", r.moves);
@@ -170,7 +170,7 @@ fn the_minimum_on_an_active_bound_is_found() {
     let mut s = GaussNewton::new(valley);
     s.set_start(START);
     let r = s
-        .solve_sqp(&SQP, &0.0, &1.0, &())
+        .solve_sqp::<0>(&SQP, &0.0, &1.0, &())
         .expect("the valley solves");
     assert_eq!(r.status, Status::Converged);
     assert!(near(&r.moves, [0.5, 0.25], 1e-9), "{:?}", r.moves);
@@ -181,13 +181,13 @@ fn the_minimum_on_an_active_bound_is_found() {
 fn the_stopping_test_holds_at_the_optimum_and_the_cap_says_so() {
     let mut s = GaussNewton::new(Valley::new());
     s.set_start([[1.0], [1.0]]);
-    let r = s.solve_sqp(&SQP, &0.0, &1.0, &()).expect("solves");
+    let r = s.solve_sqp::<0>(&SQP, &0.0, &1.0, &()).expect("solves");
     assert_eq!((r.status, r.iterations), (Status::Converged, 1));
     assert!(near(&r.moves, [1.0, 1.0], 1e-12));
 
     let capped = SqpSettings { max_iter: 2, ..SQP };
     s.set_start(START);
-    let r = s.solve_sqp(&capped, &0.0, &1.0, &()).expect("solves");
+    let r = s.solve_sqp::<0>(&capped, &0.0, &1.0, &()).expect("solves");
     assert_eq!((r.status, r.iterations), (Status::MaxIterations, 2));
     assert!(r.kkt_residual > 1e-10, "KKT {:e}", r.kkt_residual);
 }
@@ -211,7 +211,7 @@ fn an_indefinite_exact_hessian_falls_back_to_gauss_newton() {
     assert_eq!(s.kernels.fallbacks, 1);
 
     s.set_start([[0.0], [1.0]]);
-    let r = s.solve_sqp(&SQP, &0.0, &1.0, &()).expect("solves");
+    let r = s.solve_sqp::<0>(&SQP, &0.0, &1.0, &()).expect("solves");
     assert_eq!(r.status, Status::Converged);
     assert!(near(&r.moves, [1.0, 1.0], 1e-8), "{:?}", r.moves);
     assert!(s.kernels.fallbacks >= 2);
@@ -220,7 +220,7 @@ fn an_indefinite_exact_hessian_falls_back_to_gauss_newton() {
 /// The moves, start and answer of `s`'s next solve, to compare a solver with a copy.
 fn next_solve(s: &mut GaussNewton) -> (Moves, Moves, Moves, f64, usize) {
     let (moves, start) = (*s.moves(), *s.start_moves());
-    let r = s.solve_sqp(&SQP, &0.0, &1.0, &()).expect("solves");
+    let r = s.solve_sqp::<0>(&SQP, &0.0, &1.0, &()).expect("solves");
     (moves, start, r.moves, r.objective, r.qp_iterations)
 }
 
@@ -228,22 +228,22 @@ fn next_solve(s: &mut GaussNewton) -> (Moves, Moves, Moves, f64, usize) {
 fn errors_leave_the_solver_as_it_was() {
     let mut s = GaussNewton::new(Valley::new());
     s.set_start(START);
-    s.solve_sqp(&SQP, &0.0, &0.5, &()).expect("solves");
+    s.solve_sqp::<0>(&SQP, &0.0, &0.5, &()).expect("solves");
     s.set_start(START);
     let copy = s.clone();
-    let nan = s.solve_sqp(&SQP, &f64::NAN, &1.0, &());
+    let nan = s.solve_sqp::<0>(&SQP, &f64::NAN, &1.0, &());
     assert_eq!(nan.err(), Some(SolveError::NonFinite(Argument::State)));
-    let nan = s.solve_once(WarmStart::Shift, &0.0, &f64::INFINITY, &());
+    let nan = s.solve_once::<0>(WarmStart::Shift, &0.0, &f64::INFINITY, &());
     assert_eq!(nan.err(), Some(SolveError::NonFinite(Argument::Reference)));
     // The model fails past u0 = 0.3, which the line search reaches on the way to 1.
     s.kernels.finite_below = 0.3;
-    let lost = s.solve_sqp(&SQP, &0.0, &1.0, &());
+    let lost = s.solve_sqp::<0>(&SQP, &0.0, &1.0, &());
     assert_eq!(lost.err(), Some(SolveError::ModelNonFinite));
     s.kernels.finite_below = f64::INFINITY;
     // A box the QP cannot meet.
     s.kernels.first_max = -3.0;
     assert_eq!(
-        s.solve_sqp(&SQP, &0.0, &1.0, &()).err(),
+        s.solve_sqp::<0>(&SQP, &0.0, &1.0, &()).err(),
         Some(SolveError::Infeasible)
     );
     s.kernels.first_max = 2.0;
@@ -256,7 +256,7 @@ fn one_qp_takes_the_newton_step_of_the_warm_start() {
     let start = [0.5, 0.0];
     s.set_start([[start[0]], [start[1]]]);
     let r = s
-        .solve_once(WarmStart::Shift, &0.0, &1.0, &())
+        .solve_once::<0>(WarmStart::Shift, &0.0, &1.0, &())
         .expect("solves");
     // The Gauss-Newton step: H dz = -g at the start.
     let g = Valley::<false>::gradient(1.0, start);

@@ -42,7 +42,9 @@ pub fn controller(model: &Model) -> syn::Result<TokenStream> {
              use `solver ltv;`",
         ));
     }
-    let records = records::records(&records::Shapes::new(model, &layout));
+    let shapes = records::Shapes::new(model, &layout);
+    let records = records::records(&shapes);
+    let dimensions = shapes.dimensions();
     let model_fns = functions.emit(model);
     let description = description(model, &layout);
     let npen = functions.penalties.len();
@@ -76,7 +78,6 @@ pub fn controller(model: &Model) -> syn::Result<TokenStream> {
     let (ns, nu, np) = (layout.ns, layout.nu, functions.params);
     let nout = model.outputs.len();
     let (n, m, nsl) = (layout.n(), layout.m(), layout.slacks());
-    let (horizon, moves, nr) = (layout.np, layout.nc, layout.reference.len());
     let doc = format!(
         "The controller's workspace: its QP ({n} variables, {m} rows), the previous moves \
          (its warm start) and the condensing arrays. Create it once; [`{name}::solve`] \
@@ -94,20 +95,9 @@ pub fn controller(model: &Model) -> syn::Result<TokenStream> {
         #records
 
         impl #name {
-            /// Number of states.
-            pub const STATES: usize = #ns;
-            /// Number of inputs.
-            pub const INPUTS: usize = #nu;
-            /// Number of scalar run-time parameters.
-            pub const PARAMS: usize = #np;
+            #dimensions
             /// Number of declared outputs.
             pub const OUTPUTS: usize = #nout;
-            /// Prediction horizon `Np`.
-            pub const HORIZON: usize = #horizon;
-            /// Control moves `Nc` (the last one held to `Np`).
-            pub const MOVES: usize = #moves;
-            /// Columns of the reference window.
-            pub const REFERENCE: usize = #nr;
             /// Slack variables (one per soft bound, side and stage).
             pub const SLACKS: usize = #nsl;
             /// Variables of the condensed QP: the moves, then the slacks.

@@ -118,6 +118,26 @@ impl Shapes {
         }
     }
 
+    /// The dimensions the records have, as constants.
+    pub fn dimensions(&self) -> TokenStream {
+        let (ns, nu, np) = (self.states.len(), self.inputs.len(), self.scalars.len());
+        let (horizon, moves, nr) = (self.prediction, self.control, self.columns.len());
+        quote! {
+            /// Number of states.
+            pub const STATES: usize = #ns;
+            /// Number of inputs.
+            pub const INPUTS: usize = #nu;
+            /// Number of scalar run-time parameters.
+            pub const PARAMS: usize = #np;
+            /// Prediction horizon `Np`.
+            pub const HORIZON: usize = #horizon;
+            /// Control moves `Nc` (the last one held to `Np`).
+            pub const MOVES: usize = #moves;
+            /// Columns of the reference window.
+            pub const REFERENCE: usize = #nr;
+        }
+    }
+
     fn type_name(&self, suffix: &str) -> Ident {
         format_ident!("{}{}", self.name, suffix)
     }
@@ -262,7 +282,7 @@ pub fn records(shapes: &Shapes) -> TokenStream {
     out.extend(quote! {
         #[doc = #step_doc]
         #vis type #step<T = f64> =
-            ::mpc_runtime::mpc::Step<T, #input<T>, #state<T>, #nc, #npred, #nsl>;
+            ::mpc_runtime::mpc::Step<T, #input<T>, [#state<T>; #npred], #nc, #nsl>;
     });
     out
 }

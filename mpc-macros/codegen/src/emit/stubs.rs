@@ -13,7 +13,7 @@ use crate::parse::{Section, Spec};
 /// The records and the controller of `spec`, as stubs.
 pub fn stubs(spec: &Spec) -> TokenStream {
     let shapes = shapes(spec);
-    let records = records(&shapes);
+    let (records, dimensions) = (records(&shapes), shapes.dimensions());
     let (name, vis, attrs) = (&spec.name, &spec.vis, &spec.attrs);
     let ty = |suffix: &str| format_ident!("{}{}", name, suffix);
     let (state, input, params, reference, step) = (
@@ -28,7 +28,7 @@ pub fn stubs(spec: &Spec) -> TokenStream {
         shapes.inputs.len(),
         shapes.scalars.len(),
     );
-    let (horizon, moves, nr) = (shapes.prediction, shapes.control, shapes.columns.len());
+    let moves = shapes.control;
     let rt = quote!(::mpc_runtime);
     let absent = quote!(::core::unimplemented!(
         "the `mpc!` specification has mistakes"
@@ -43,18 +43,7 @@ pub fn stubs(spec: &Spec) -> TokenStream {
         #records
 
         impl #name {
-            /// Number of states.
-            pub const STATES: usize = #ns;
-            /// Number of inputs.
-            pub const INPUTS: usize = #nu;
-            /// Number of scalar run-time parameters.
-            pub const PARAMS: usize = #np;
-            /// Prediction horizon `Np`.
-            pub const HORIZON: usize = #horizon;
-            /// Control moves `Nc`.
-            pub const MOVES: usize = #moves;
-            /// Columns of the reference window.
-            pub const REFERENCE: usize = #nr;
+            #dimensions
 
             /// A controller in `f64`.
             pub fn new() -> Self {
