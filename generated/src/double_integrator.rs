@@ -306,9 +306,9 @@ for DoubleIntegratorKernels<T> {
             jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
             obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
             obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
-            factor: ::mpc_runtime::__private::factor_from_rows_of_l_inv(
-                DoubleIntegrator::FACTOR
-                    .map(|row| row.map(<T as ::mpc_runtime::Real>::from_f64)),
+            factor: ::mpc_runtime::__private::block_factor(
+                &DoubleIntegrator::FACTOR,
+                DoubleIntegrator::SLACK_FACTOR,
             ),
         }
     }
@@ -760,7 +760,7 @@ impl DoubleIntegrator {
     pub const OBJECTIVE_OPERATIONS: usize = 264usize;
     /// Whether the condensing code is unrolled over the stages (else a loop).
     pub const UNROLLED: bool = true;
-    /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`.
+    /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`: the moves' block.
     #[allow(clippy::all)]
     const FACTOR: [[f64; 4usize]; 4usize] = [
         [0.32054410459401983f64, 0f64, 0f64, 0f64],
@@ -773,6 +773,8 @@ impl DoubleIntegrator {
             0.16604041222177188f64,
         ],
     ];
+    /// The slacks' diagonal of `L^-1`: per soft side, its stages and their value.
+    const SLACK_FACTOR: &[(usize, f64)] = &[];
 }
 impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for DoubleIntegrator<T> {
     fn default() -> Self {

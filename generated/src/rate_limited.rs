@@ -343,9 +343,9 @@ impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for RateLimitedKern
             jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 12usize],
             obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 12usize],
             obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 12usize],
-            factor: ::mpc_runtime::__private::factor_from_rows_of_l_inv(
-                RateLimited::FACTOR
-                    .map(|row| row.map(<T as ::mpc_runtime::Real>::from_f64)),
+            factor: ::mpc_runtime::__private::block_factor(
+                &RateLimited::FACTOR,
+                RateLimited::SLACK_FACTOR,
             ),
         }
     }
@@ -934,7 +934,7 @@ impl RateLimited {
     pub const OBJECTIVE_OPERATIONS: usize = 264usize;
     /// Whether the condensing code is unrolled over the stages (else a loop).
     pub const UNROLLED: bool = true;
-    /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`.
+    /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`: the moves' block.
     #[allow(clippy::all)]
     const FACTOR: [[f64; 8usize]; 8usize] = [
         [0.9197236031098237f64, 0f64, 0f64, 0f64, 0f64, 0f64, 0f64, 0f64],
@@ -1009,6 +1009,8 @@ impl RateLimited {
             0.30311061535012873f64,
         ],
     ];
+    /// The slacks' diagonal of `L^-1`: per soft side, its stages and their value.
+    const SLACK_FACTOR: &[(usize, f64)] = &[];
 }
 impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for RateLimited<T> {
     fn default() -> Self {

@@ -33,7 +33,7 @@ pub use real::Real;
 pub mod __private {
     pub use crate::driver::{Answer, Kernels, QpBackend, Solver, SqpSettings, step};
     pub use crate::psd::clip_psd;
-    pub use crate::qp::factor::factor_from_rows_of_l_inv;
+    pub use crate::qp::factor::block_factor;
 
     /// The eigenvalue floors, for their tests.
     pub mod psd {

@@ -115,9 +115,27 @@ pub(crate) fn factorise_into<T: Real, const N: usize>(
     Ok(())
 }
 
-/// A factor the code generator computed: row `k` of `L^-1` for each `k` (unchecked).
-pub const fn factor_from_rows_of_l_inv<T: Real, const N: usize>(
-    l_inv: [[T; N]; N],
+/// A factor the code generator computed for a block-diagonal `H` (unchecked): `L^-1`'s
+/// leading `K x K` block `block`, then its diagonal in runs of equal values, `(count,
+/// value)`, filling the rest.
+pub fn block_factor<T: Real, const N: usize, const K: usize>(
+    block: &[[f64; K]; K],
+    diagonal: &[(usize, f64)],
 ) -> QpFactor<T, N> {
+    let mut l_inv = [[T::ZERO; N]; N];
+    for (row, given) in l_inv.iter_mut().zip(block) {
+        for (x, v) in row.iter_mut().zip(given) {
+            *x = T::from_f64(*v);
+        }
+    }
+    let mut i = K;
+    for &(count, value) in diagonal {
+        for _ in 0..count {
+            if i < N {
+                l_inv[i][i] = T::from_f64(value);
+            }
+            i += 1;
+        }
+    }
     QpFactor::from_rows_of_l_inv(l_inv)
 }

@@ -785,13 +785,25 @@ fn controller_constants(
     let ops = operation_counts(model, layout, f, condensing_operations);
     let (generated_ops, gradient_ops, objective_ops) =
         (ops.linearization, ops.gradient, ops.objective);
-    let n = layout.n();
+    // `H` is block diagonal (the moves' block, then the slacks' diagonal), and so is
+    // `L^-1`: its moves' block, and per soft side its stages' one diagonal value.
+    let nuc = layout.nuc;
     let factor_const = factor.map(|l_inv| {
-        let rows = l_inv.iter().map(|r| quote!([ #( #r ),* ]));
+        let rows = l_inv[..nuc].iter().map(|r| {
+            let r = &r[..nuc];
+            quote!([ #( #r ),* ])
+        });
+        let runs = (0..layout.soft.len()).map(|s| {
+            let (v, np) = (nuc + s * layout.np, layout.np);
+            let d = l_inv[v][v];
+            quote!((#np, #d))
+        });
         quote! {
-            /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`.
+            /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`: the moves' block.
             #[allow(clippy::all)]
-            const FACTOR: [[f64; #n]; #n] = [ #( #rows ),* ];
+            const FACTOR: [[f64; #nuc]; #nuc] = [ #( #rows ),* ];
+            /// The slacks' diagonal of `L^-1`: per soft side, its stages and their value.
+            const SLACK_FACTOR: &[(usize, f64)] = &[ #( #runs ),* ];
         }
     });
     quote! {
@@ -1101,9 +1113,7 @@ impl KernelCode<'_> {
             let name = &x.name;
             fields.extend(quote!(factor: ::mpc_runtime::qp::QpFactor<T, #n>,));
             defaults.extend(quote! {
-                factor: ::mpc_runtime::__private::factor_from_rows_of_l_inv(
-                    #name::FACTOR.map(|row| row.map(<T as ::mpc_runtime::Real>::from_f64))
-                ),
+                factor: ::mpc_runtime::__private::block_factor(&#name::FACTOR, #name::SLACK_FACTOR),
             });
         }
         (fields, defaults)
