@@ -60,7 +60,16 @@ pub type Answer<T, S, const NU: usize, const NC: usize, const NSL: usize> =
     Step<T, [T; NU], S, NC, NSL>;
 
 /// The controller's `Step` from the driver's: the moves and states as its records.
-pub fn step<T, I, X, const NU: usize, const NC: usize, const NS: usize, const NP: usize, const NSL: usize>(
+pub fn step<
+    T,
+    I,
+    X,
+    const NU: usize,
+    const NC: usize,
+    const NS: usize,
+    const NP: usize,
+    const NSL: usize,
+>(
     answer: Answer<T, [[T; NS]; NP], NU, NC, NSL>,
 ) -> Step<T, I, [X; NP], NC, NSL>
 where

@@ -149,7 +149,9 @@ fn sqp_converges_to_the_minimum_of_the_valley() {
     for a in [1.0, -0.5, 0.7] {
         let mut s = GaussNewton::new(Valley::new());
         s.set_start(START);
-        let r = s.solve_sqp::<0>(&SQP, &0.0, &a, &()).expect("the valley solves");
+        let r = s
+            .solve_sqp::<0>(&SQP, &0.0, &a, &())
+            .expect("the valley solves");
         assert_eq!(r.status, Status::Converged, "a = {a}");
         assert!(r.kkt_residual <= 1e-10, "a = {a}: KKT {:e}", r.kkt_residual);
         assert!(near(&r.moves, [a, a * a], 1e-8), "a = {a}: {:?}", r.moves);
