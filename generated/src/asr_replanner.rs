@@ -21,148 +21,42 @@ pub struct AsrReplanner<T = f64> {
 ///The states of [`AsrReplanner`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct AsrReplannerState<S = f64> {
-    #[allow(missing_docs)]
+    ///State `x`.
     pub x: S,
-    #[allow(missing_docs)]
+    ///State `y`.
     pub y: S,
-    #[allow(missing_docs)]
+    ///State `theta`.
     pub theta: S,
-}
-impl<S: Copy> AsrReplannerState<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 3usize] {
-        [self.x, self.y, self.theta]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 3usize]) -> Self {
-        Self {
-            x: values[0usize],
-            y: values[1usize],
-            theta: values[2usize],
-        }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize> for AsrReplannerState<S> {
-    fn to_array(&self) -> [S; 3usize] {
-        AsrReplannerState::to_array(self)
-    }
-    fn from_array(values: [S; 3usize]) -> Self {
-        AsrReplannerState::from_array(values)
-    }
 }
 ///The inputs of [`AsrReplanner`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct AsrReplannerInput<S = f64> {
-    #[allow(missing_docs)]
+    ///Input `r`.
     pub r: S,
-}
-impl<S: Copy> AsrReplannerInput<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 1usize] {
-        [self.r]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 1usize]) -> Self {
-        Self { r: values[0usize] }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 1usize> for AsrReplannerInput<S> {
-    fn to_array(&self) -> [S; 1usize] {
-        AsrReplannerInput::to_array(self)
-    }
-    fn from_array(values: [S; 1usize]) -> Self {
-        AsrReplannerInput::from_array(values)
-    }
 }
 ///One entry of [`AsrReplanner`]'s run-time array `obstacles`.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct AsrReplannerObstaclesEntry<S = f64> {
-    #[allow(missing_docs)]
+    ///Field `ox`.
     pub ox: S,
-    #[allow(missing_docs)]
+    ///Field `oy`.
     pub oy: S,
-    #[allow(missing_docs)]
+    ///Field `radius`.
     pub radius: S,
-}
-impl<S: Copy> AsrReplannerObstaclesEntry<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 3usize] {
-        [self.ox, self.oy, self.radius]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 3usize]) -> Self {
-        Self {
-            ox: values[0usize],
-            oy: values[1usize],
-            radius: values[2usize],
-        }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize> for AsrReplannerObstaclesEntry<S> {
-    fn to_array(&self) -> [S; 3usize] {
-        AsrReplannerObstaclesEntry::to_array(self)
-    }
-    fn from_array(values: [S; 3usize]) -> Self {
-        AsrReplannerObstaclesEntry::from_array(values)
-    }
 }
 ///The run-time parameters of [`AsrReplanner`], given at each solve.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AsrReplannerParams<S = f64> {
-    #[allow(missing_docs)]
+    ///Run-time parameter `u0`.
     pub u0: S,
-    #[allow(missing_docs)]
+    ///Run-time parameter `s_obs`.
     pub s_obs: S,
-    #[allow(missing_docs)]
+    ///Run-time parameter `cx`.
     pub cx: S,
-    #[allow(missing_docs)]
+    ///Run-time parameter `cy`.
     pub cy: S,
     ///Up to 16 entries, the first `len()` in use.
     pub obstacles: ::mpc_runtime::mpc::Slots<AsrReplannerObstaclesEntry<S>, 16usize>,
-}
-impl<S: Copy + Default> Default for AsrReplannerParams<S> {
-    fn default() -> Self {
-        Self {
-            u0: S::default(),
-            s_obs: S::default(),
-            cx: S::default(),
-            cy: S::default(),
-            obstacles: Default::default(),
-        }
-    }
-}
-impl<S: Copy> AsrReplannerParams<S> {
-    /// The scalar parameters in declaration order.
-    pub fn scalars(&self) -> [S; 4usize] {
-        [self.u0, self.s_obs, self.cx, self.cy]
-    }
-}
-impl<S: Copy + Default> AsrReplannerParams<S> {
-    /// Parameters with these scalars (in declaration order) and empty arrays.
-    #[allow(unused_variables)]
-    pub fn from_scalars(values: [S; 4usize]) -> Self {
-        Self {
-            u0: values[0usize],
-            s_obs: values[1usize],
-            cx: values[2usize],
-            cy: values[3usize],
-            ..Default::default()
-        }
-    }
-}
-impl<S: ::mpc_runtime::Real> AsrReplannerParams<S> {
-    /// Whether every scalar and every entry in use is finite.
-    pub fn is_finite(&self) -> bool {
-        self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
-            && self
-                .obstacles
-                .as_slice()
-                .iter()
-                .all(|e| e.to_array().iter().all(|v| ::mpc_runtime::Real::is_finite(*v)))
-    }
 }
 ///What [`AsrReplanner`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..15`), over the columns `[x, y, theta]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -174,24 +68,6 @@ pub struct AsrReplannerReference<S = f64> {
     /// The input applied before this step: the increments' starting point.
     pub previous_input: AsrReplannerInput<S>,
 }
-impl<S: Copy + Default> Default for AsrReplannerReference<S> {
-    fn default() -> Self {
-        Self {
-            track: [[S::default(); 3usize]; 15usize],
-            input: Default::default(),
-            previous_input: Default::default(),
-        }
-    }
-}
-impl<S: Copy + Default> AsrReplannerReference<S> {
-    /// The same reference row at every stage.
-    pub fn constant(row: [S; 3usize]) -> Self {
-        Self {
-            track: [row; 15usize],
-            ..Default::default()
-        }
-    }
-}
 ///The answer of [`AsrReplanner::solve`].
 pub type AsrReplannerStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
@@ -200,280 +76,6 @@ pub type AsrReplannerStep<T = f64> = ::mpc_runtime::mpc::Step<
     2usize,
     0usize,
 >;
-impl AsrReplanner {
-    /// Number of states.
-    pub const STATES: usize = 3usize;
-    /// Number of inputs.
-    pub const INPUTS: usize = 1usize;
-    /// Number of scalar run-time parameters.
-    pub const PARAMS: usize = 4usize;
-    /// Prediction horizon `Np`.
-    pub const HORIZON: usize = 15usize;
-    /// Control moves `Nc` (the last one held to `Np`).
-    pub const MOVES: usize = 2usize;
-    /// Columns of the reference window.
-    pub const REFERENCE: usize = 3usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 0usize;
-    /// Slack variables (one per soft bound, side and stage).
-    pub const SLACKS: usize = 0usize;
-    /// Variables of the condensed QP: the moves, then the slacks.
-    pub const QP_VARIABLES: usize = 2usize;
-    /// General rows of the condensed QP: the soft rows, then the increment rows.
-    pub const QP_ROWS: usize = 0usize;
-    ///Penalty 0 at a state (and an entry of its array): its value, its gradient in its arguments `(x, y)` and their Hessian (packed lower triangle).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn penalty0<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        p: &[S; 4usize],
-        e: &[S; 3usize],
-    ) -> (S, [S; 2usize], [S; 3usize]) {
-        let t4: S = p[0];
-        let t26: S = x[0] - e[0];
-        let t28: S = x[1] - e[1];
-        let t34: S = ::mpc_runtime::Scalar::sqrt(
-            t26 * t26 + t28 * t28 + S::constant(0.0001),
-        );
-        let t35: S = t34 - e[2];
-        let t38: S = ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t35 * t35);
-        let t39: S = t35 + t38;
-        let t44: S = S::constant(0.01) + t39 * t39 * S::constant(0.25);
-        let t44_inv: S = S::constant(1.0) / t44;
-        let t45: S = p[1] * (t4 * t4) * t44_inv;
-        let t53: S = t26 * S::constant(2.0);
-        let t54: S = t34 * S::constant(2.0);
-        let t54_inv: S = S::constant(1.0) / t54;
-        let t56: S = t35 * S::constant(2.0);
-        let t58: S = t38 * S::constant(2.0);
-        let t58_inv: S = S::constant(1.0) / t58;
-        let t61: S = t39 * S::constant(2.0);
-        let t67: S = t28 * S::constant(2.0);
-        let t80: S = t54_inv;
-        let t82: S = t56 * t80 * t58_inv;
-        let t83: S = t80 + t82;
-        let t85: S = S::constant(0.25) * (t61 * t83);
-        let t88: S = -(t45 * t85) * t44_inv;
-        let t132: S = t80 * (S::constant(2.0) * t80);
-        let t134: S = -t132 * t54_inv;
-        let t145: S = t85 * t88;
-        let t150: S = (-(t145
-            + t45
-                * (S::constant(0.25)
-                    * (t83 * (S::constant(2.0) * t83)
-                        + t61
-                            * (t134
-                                + (t132 + t56 * t134 - t82 * (S::constant(2.0) * t82))
-                                    * t58_inv)))) - t145) * t44_inv;
-        let t151: S = t53 * t88;
-        let t152: S = t67 * t88;
-        let t155: S = S::constant(2.0) * t88;
-        let t156: S = t150 * (t53 * t53) + t155;
-        let t203: S = t150 * (t53 * t67);
-        let t206: S = t155 + t150 * (t67 * t67);
-        (t45, [t151, t152], [t156, t203, t206])
-    }
-    ///Penalty 0's value alone (what the objective sums).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn penalty0_value<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        p: &[S; 4usize],
-        e: &[S; 3usize],
-    ) -> S {
-        let t4: S = p[0];
-        let t26: S = x[0] - e[0];
-        let t28: S = x[1] - e[1];
-        let t35: S = ::mpc_runtime::Scalar::sqrt(
-            t26 * t26 + t28 * t28 + S::constant(0.0001),
-        ) - e[2];
-        let t39: S = t35 + ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t35 * t35);
-        let t45: S = p[1] * (t4 * t4)
-            / (S::constant(0.01) + t39 * t39 * S::constant(0.25));
-        t45
-    }
-    ///Penalty 0's value and gradient (what the objective's gradient sums), without its Hessian.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn penalty0_gradient<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        p: &[S; 4usize],
-        e: &[S; 3usize],
-    ) -> (S, [S; 2usize]) {
-        let t4: S = p[0];
-        let t26: S = x[0] - e[0];
-        let t28: S = x[1] - e[1];
-        let t34: S = ::mpc_runtime::Scalar::sqrt(
-            t26 * t26 + t28 * t28 + S::constant(0.0001),
-        );
-        let t35: S = t34 - e[2];
-        let t38: S = ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t35 * t35);
-        let t39: S = t35 + t38;
-        let t44: S = S::constant(0.01) + t39 * t39 * S::constant(0.25);
-        let t44_inv: S = S::constant(1.0) / t44;
-        let t45: S = p[1] * (t4 * t4) * t44_inv;
-        let t80: S = S::constant(1.0) / (t34 * S::constant(2.0));
-        let t88: S = -(t45
-            * (S::constant(0.25)
-                * (t39 * S::constant(2.0)
-                    * (t80 + t35 * S::constant(2.0) * t80 / (t38 * S::constant(2.0))))))
-            * t44_inv;
-        let t151: S = t26 * S::constant(2.0) * t88;
-        let t152: S = t28 * S::constant(2.0) * t88;
-        (t45, [t151, t152])
-    }
-    ///The declared continuous dynamics: `x' = f(x, u, p)`.
-    #[allow(unused_variables, clippy::all)]
-    pub fn dynamics<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        u: &[S; 1usize],
-        p: &[S; 4usize],
-    ) -> [S; 3usize] {
-        let t2: S = x[2];
-        let t3: S = u[0];
-        let t4: S = p[0];
-        let t10: S = p[2] + t4 * ::mpc_runtime::Scalar::cos(t2);
-        let t13: S = p[3] + t4 * ::mpc_runtime::Scalar::sin(t2);
-        [t10, t13, t3]
-    }
-    /// The discrete model over one sample: the declared dynamics, discretised.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn step<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        u: &[S; 1usize],
-        p: &[S; 4usize],
-    ) -> [S; 3usize] {
-        let t2: S = x[2];
-        let t4: S = p[0];
-        let t16: S = x[0]
-            + (p[2] + t4 * ::mpc_runtime::Scalar::cos(t2)) * S::constant(0.05);
-        let t18: S = x[1]
-            + (p[3] + t4 * ::mpc_runtime::Scalar::sin(t2)) * S::constant(0.05);
-        let t20: S = t2 + u[0] * S::constant(0.05);
-        [t16, t18, t20]
-    }
-    /// The declared outputs.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn outputs<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        p: &[S; 4usize],
-    ) -> [S; 0usize] {
-        []
-    }
-    ///The step and its Jacobian's 2 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing), then the 2 non-constant entries of its Hessians in `(x, u)` (for the exact Hessian: state by state, packed lower triangles).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn linearize<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        u: &[S; 1usize],
-        p: &[S; 4usize],
-    ) -> ([S; 3usize], [S; 4usize]) {
-        let t2: S = x[2];
-        let t4: S = p[0];
-        let t8: S = ::mpc_runtime::Scalar::cos(t2);
-        let t9: S = t4 * t8;
-        let t11: S = ::mpc_runtime::Scalar::sin(t2);
-        let t16: S = x[0] + (p[2] + t9) * S::constant(0.05);
-        let t18: S = x[1] + (p[3] + t4 * t11) * S::constant(0.05);
-        let t20: S = t2 + u[0] * S::constant(0.05);
-        let t50: S = S::constant(0.05) * (t4 * -t11);
-        let t51: S = t9 * S::constant(0.05);
-        let t79: S = S::constant(0.05) * (t4 * -t8);
-        ([t16, t18, t20], [t50, t51, t79, t50])
-    }
-    ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn observe<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        p: &[S; 4usize],
-    ) -> ([S; 3usize], [S; 0usize]) {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        let t2: S = x[2];
-        ([t0, t1, t2], [])
-    }
-    /// The observed quantities alone (what the objective needs).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn observed<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        p: &[S; 4usize],
-    ) -> [S; 3usize] {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        let t2: S = x[2];
-        [t0, t1, t2]
-    }
-}
-impl<T> ::mpc_runtime::mpc::Model for AsrReplanner<T> {
-    const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
-        name: "AsrReplanner",
-        states: &["x", "y", "theta"],
-        inputs: &["r"],
-        params: &["u0", "s_obs", "cx", "cy"],
-        outputs: &[],
-        prediction: 15usize,
-        control: 2usize,
-        reference: &[
-            ::mpc_runtime::mpc::Quantity::State(0usize),
-            ::mpc_runtime::mpc::Quantity::State(1usize),
-            ::mpc_runtime::mpc::Quantity::State(2usize),
-        ],
-        track: &[
-            (::mpc_runtime::mpc::Quantity::State(0usize), 10f64),
-            (::mpc_runtime::mpc::Quantity::State(1usize), 10f64),
-            (::mpc_runtime::mpc::Quantity::State(2usize), 0.5f64),
-        ],
-        terminal: &[],
-        input_weight: &[0.1f64],
-        input_rate_weight: &[0f64],
-        bounds: &[
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
-                lower: ::mpc_runtime::mpc::Limit::Constant(-0.5f64),
-                upper: ::mpc_runtime::mpc::Limit::Constant(0.5f64),
-                soft: None,
-            },
-        ],
-        penalties: &[Some(0usize)],
-        arrays: &[("obstacles", 16usize, &["ox", "oy", "radius"])],
-        mode: ::mpc_runtime::mpc::Mode::Sqp {
-            max_iter: 50usize,
-            tol: 0.00000001f64,
-        },
-        warm_start: ::mpc_runtime::mpc::WarmStart::Previous,
-    };
-    fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
-        let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
-        let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
-        let p: [S; 4usize] = ::core::array::from_fn(|i| p[i]);
-        next.copy_from_slice(&AsrReplanner::step(&x, &u, &p));
-    }
-    fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
-        let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 4usize] = ::core::array::from_fn(|i| p[i]);
-        y.copy_from_slice(&AsrReplanner::outputs(&x, &p));
-    }
-    #[allow(unused_variables)]
-    fn penalty<S: ::mpc_runtime::Scalar>(j: usize, x: &[S], p: &[S], entry: &[S]) -> S {
-        let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 4usize] = ::core::array::from_fn(|i| p[i]);
-        match j {
-            0usize => {
-                AsrReplanner::penalty0(
-                        &x,
-                        &p,
-                        &::core::array::from_fn::<S, 3usize, _>(|i| entry[i]),
-                    )
-                    .0
-            }
-            _ => panic!("penalty {j} of {}", 1usize),
-        }
-    }
-}
 ///The kernels of [`AsrReplanner`]'s problem and their workspace.
 #[derive(Clone, Debug)]
 struct AsrReplannerKernels<T> {
@@ -484,562 +86,964 @@ struct AsrReplannerKernels<T> {
     pen0_h: [[T; 3usize]; 15usize],
     pen0_g: [[T; 2usize]; 15usize],
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for AsrReplannerKernels<T> {
-    fn default() -> Self {
-        Self {
-            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
-            jac: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 15usize],
-            obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
-            pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-            pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-        }
-    }
-}
 #[allow(clippy::all, unused_variables, unused_mut)]
-impl<
-    T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-> ::mpc_runtime::__private::Kernels<T, 1usize, 2usize, 2usize, 0usize>
-for AsrReplannerKernels<T> {
-    type State = AsrReplannerState<T>;
-    type Reference = AsrReplannerReference<T>;
-    type Params = AsrReplannerParams<T>;
-    type States = [[T; 3usize]; 15usize];
-    const LINEARIZATION_OPERATIONS: usize = AsrReplanner::GENERATED_OPERATIONS;
-    const GRADIENT_OPERATIONS: usize = AsrReplanner::GRADIENT_OPERATIONS;
-    const OBJECTIVE_OPERATIONS: usize = AsrReplanner::OBJECTIVE_OPERATIONS;
-    const EXACT_HESSIAN: bool = true;
-    fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 2usize, 0usize>) {}
-    fn check(
-        state: &AsrReplannerState<T>,
-        reference: &AsrReplannerReference<T>,
-        params: &AsrReplannerParams<T>,
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
-        use ::mpc_runtime::mpc::{Argument, SolveError};
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
-        if !finite(&state.to_array()) {
-            return Err(SolveError::NonFinite(Argument::State));
+const _: () = {
+    impl<S: Copy> AsrReplannerState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 3usize] {
+            [self.x, self.y, self.theta]
         }
-        if !reference.track.iter().all(|r| finite(r))
-            || !finite(&reference.input.to_array())
-        {
-            return Err(SolveError::NonFinite(Argument::Reference));
-        }
-        if !finite(&reference.previous_input.to_array()) {
-            return Err(SolveError::NonFinite(Argument::PreviousInput));
-        }
-        if !params.is_finite() {
-            return Err(SolveError::NonFinite(Argument::Params));
-        }
-        Ok(())
-    }
-    #[inline(always)]
-    fn linearize(
-        &mut self,
-        moves: &[[T; 1usize]; 2usize],
-        state: &AsrReplannerState<T>,
-        reference: &AsrReplannerReference<T>,
-        params: &AsrReplannerParams<T>,
-    ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
-        };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..15usize {
-            let u = moves[k.min(1usize)];
-            let (next, jac) = AsrReplanner::linearize(&self.xbar[k], &u, &p);
-            finite_model = finite_model & finite(&jac);
-            self.jac[k] = jac;
-            let (obs, obs_jac) = AsrReplanner::observe(&next, &p);
-            finite_model = finite_model & finite(&next) & finite(&obs)
-                & finite(&obs_jac);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(10.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(10.0) * e * e;
-            let e = obs[2usize] - reference.track[k][2usize];
-            cost += T::constant(0.5) * e * e;
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            let mut h = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
-            let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
-            for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
-                let (value, grad, hess) = AsrReplanner::penalty0(&next, &p, &e);
-                cost += value;
-                for i in 0..3usize {
-                    h[i] += hess[i];
-                }
-                for i in 0..2usize {
-                    g[i] += grad[i];
-                }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 3usize]) -> Self {
+            Self {
+                x: values[0usize],
+                y: values[1usize],
+                theta: values[2usize],
             }
-            finite_model = finite_model & finite(&h) & finite(&g);
-            self.pen0_h[k] = h;
-            self.pen0_g[k] = g;
-            self.xbar[k + 1] = next;
         }
-        for j in 0..2usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
-        }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        Ok(cost)
     }
-    #[inline(always)]
-    fn condense(
-        &mut self,
-        qp: &mut ::mpc_runtime::qp::QpProblem<T, 2usize, 0usize>,
-        moves: &[[T; 1usize]; 2usize],
-        reference: &AsrReplannerReference<T>,
-    ) {
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        {
-            let c7: T = uref[0] * T::constant(-0.2);
-            let c43: T = self.jac[1][0];
-            let c44: T = self.jac[1][1];
-            let c54: T = self.pen0_h[1][1];
-            let c56: T = self.pen0_g[1][0];
-            let c57: T = self.pen0_g[1][1];
-            let c58: T = T::constant(0.05) * c43;
-            let c59: T = T::constant(0.05) * c44;
-            let c67: T = self.obs[1][0] - reference.track[1][0];
-            let c72: T = self.obs[1][1] - reference.track[1][1];
-            let c78: T = T::constant(0.05) * (self.obs[1][2] - reference.track[1][2]);
-            let c97: T = T::constant(0.0025000000000000005) * self.jac[1][2];
-            let c99: T = T::constant(0.0025000000000000005) * self.jac[1][3];
-            let c108: T = self.jac[2][0];
-            let c109: T = self.jac[2][1];
-            let c118: T = self.pen0_h[2][0];
-            let c119: T = self.pen0_h[2][1];
-            let c120: T = self.pen0_h[2][2];
-            let c121: T = self.pen0_g[2][0];
-            let c122: T = self.pen0_g[2][1];
-            let c123: T = T::constant(0.05) * c108;
-            let c124: T = c58 + c123;
-            let c125: T = T::constant(0.05) * c109;
-            let c126: T = c59 + c125;
-            let c139: T = self.obs[2][0] - reference.track[2][0];
-            let c140: T = T::constant(20.0) * c124;
-            let c151: T = self.obs[2][1] - reference.track[2][1];
-            let c152: T = T::constant(20.0) * c126;
-            let c163: T = self.obs[2][2] - reference.track[2][2];
-            let c175: T = c118 * c124 + c119 * c126;
-            let c181: T = c119 * c124 + c120 * c126;
-            let c206: T = T::constant(0.0025000000000000005) * self.jac[2][2];
-            let c207: T = c97 + c206;
-            let c209: T = T::constant(0.0025000000000000005) * self.jac[2][3];
-            let c210: T = c99 + c209;
-            let c213: T = c121 + T::constant(20.0) * c139;
-            let c214: T = c122 + T::constant(20.0) * c151;
-            let c220: T = c206 * c213 + c209 * c214;
-            let c224: T = self.jac[3][0];
-            let c225: T = self.jac[3][1];
-            let c232: T = self.jac[3][2];
-            let c233: T = self.jac[3][3];
-            let c234: T = self.pen0_h[3][0];
-            let c235: T = self.pen0_h[3][1];
-            let c236: T = self.pen0_h[3][2];
-            let c237: T = self.pen0_g[3][0];
-            let c238: T = self.pen0_g[3][1];
-            let c240: T = c124 + T::constant(0.05) * c224;
-            let c242: T = c123 + T::constant(0.1) * c224;
-            let c244: T = c126 + T::constant(0.05) * c225;
-            let c246: T = c125 + T::constant(0.1) * c225;
-            let c259: T = self.obs[3][0] - reference.track[3][0];
-            let c260: T = T::constant(20.0) * c240;
-            let c265: T = T::constant(20.0) * c242;
-            let c272: T = self.obs[3][1] - reference.track[3][1];
-            let c273: T = T::constant(20.0) * c244;
-            let c278: T = T::constant(20.0) * c246;
-            let c285: T = self.obs[3][2] - reference.track[3][2];
-            let c297: T = c234 * c240 + c235 * c244;
-            let c303: T = c235 * c240 + c236 * c244;
-            let c330: T = c207 + T::constant(0.0025000000000000005) * c232;
-            let c332: T = c206 + T::constant(0.005000000000000001) * c232;
-            let c334: T = c206 + T::constant(0.010000000000000002) * c232;
-            let c338: T = c210 + T::constant(0.0025000000000000005) * c233;
-            let c340: T = c209 + T::constant(0.005000000000000001) * c233;
-            let c342: T = c209 + T::constant(0.010000000000000002) * c233;
-            let c345: T = c237 + T::constant(20.0) * c259;
-            let c346: T = c238 + T::constant(20.0) * c272;
-            let c359: T = self.jac[4][0];
-            let c360: T = self.jac[4][1];
-            let c367: T = self.jac[4][2];
-            let c368: T = self.jac[4][3];
-            let c369: T = self.pen0_h[4][0];
-            let c370: T = self.pen0_h[4][1];
-            let c371: T = self.pen0_h[4][2];
-            let c372: T = self.pen0_g[4][0];
-            let c373: T = self.pen0_g[4][1];
-            let c375: T = c240 + T::constant(0.05) * c359;
-            let c377: T = c242 + T::constant(0.15000000000000002) * c359;
-            let c379: T = c244 + T::constant(0.05) * c360;
-            let c381: T = c246 + T::constant(0.15000000000000002) * c360;
-            let c392: T = self.obs[4][0] - reference.track[4][0];
-            let c393: T = T::constant(20.0) * c375;
-            let c398: T = T::constant(20.0) * c377;
-            let c405: T = self.obs[4][1] - reference.track[4][1];
-            let c406: T = T::constant(20.0) * c379;
-            let c411: T = T::constant(20.0) * c381;
-            let c418: T = self.obs[4][2] - reference.track[4][2];
-            let c429: T = c369 * c375 + c370 * c379;
-            let c435: T = c370 * c375 + c371 * c379;
-            let c462: T = c330 + T::constant(0.0025000000000000005) * c367;
-            let c464: T = c332 + T::constant(0.0075000000000000015) * c367;
-            let c466: T = c334 + T::constant(0.022500000000000006) * c367;
-            let c470: T = c338 + T::constant(0.0025000000000000005) * c368;
-            let c472: T = c340 + T::constant(0.0075000000000000015) * c368;
-            let c474: T = c342 + T::constant(0.022500000000000006) * c368;
-            let c477: T = c372 + T::constant(20.0) * c392;
-            let c478: T = c373 + T::constant(20.0) * c405;
-            let c491: T = self.jac[5][0];
-            let c492: T = self.jac[5][1];
-            let c499: T = self.jac[5][2];
-            let c500: T = self.jac[5][3];
-            let c501: T = self.pen0_h[5][0];
-            let c502: T = self.pen0_h[5][1];
-            let c503: T = self.pen0_h[5][2];
-            let c504: T = self.pen0_g[5][0];
-            let c505: T = self.pen0_g[5][1];
-            let c507: T = c375 + T::constant(0.05) * c491;
-            let c509: T = c377 + T::constant(0.2) * c491;
-            let c511: T = c379 + T::constant(0.05) * c492;
-            let c513: T = c381 + T::constant(0.2) * c492;
-            let c526: T = self.obs[5][0] - reference.track[5][0];
-            let c527: T = T::constant(20.0) * c507;
-            let c532: T = T::constant(20.0) * c509;
-            let c539: T = self.obs[5][1] - reference.track[5][1];
-            let c540: T = T::constant(20.0) * c511;
-            let c545: T = T::constant(20.0) * c513;
-            let c552: T = self.obs[5][2] - reference.track[5][2];
-            let c564: T = c501 * c507 + c502 * c511;
-            let c570: T = c502 * c507 + c503 * c511;
-            let c597: T = c462 + T::constant(0.0025000000000000005) * c499;
-            let c599: T = c464 + T::constant(0.010000000000000002) * c499;
-            let c601: T = c466 + T::constant(0.04000000000000001) * c499;
-            let c605: T = c470 + T::constant(0.0025000000000000005) * c500;
-            let c607: T = c472 + T::constant(0.010000000000000002) * c500;
-            let c609: T = c474 + T::constant(0.04000000000000001) * c500;
-            let c612: T = c504 + T::constant(20.0) * c526;
-            let c613: T = c505 + T::constant(20.0) * c539;
-            let c626: T = self.jac[6][0];
-            let c627: T = self.jac[6][1];
-            let c634: T = self.jac[6][2];
-            let c635: T = self.jac[6][3];
-            let c636: T = self.pen0_h[6][0];
-            let c637: T = self.pen0_h[6][1];
-            let c638: T = self.pen0_h[6][2];
-            let c639: T = self.pen0_g[6][0];
-            let c640: T = self.pen0_g[6][1];
-            let c642: T = c507 + T::constant(0.05) * c626;
-            let c644: T = c509 + T::constant(0.25) * c626;
-            let c646: T = c511 + T::constant(0.05) * c627;
-            let c648: T = c513 + T::constant(0.25) * c627;
-            let c661: T = self.obs[6][0] - reference.track[6][0];
-            let c662: T = T::constant(20.0) * c642;
-            let c667: T = T::constant(20.0) * c644;
-            let c674: T = self.obs[6][1] - reference.track[6][1];
-            let c675: T = T::constant(20.0) * c646;
-            let c680: T = T::constant(20.0) * c648;
-            let c687: T = self.obs[6][2] - reference.track[6][2];
-            let c699: T = c636 * c642 + c637 * c646;
-            let c705: T = c637 * c642 + c638 * c646;
-            let c732: T = c597 + T::constant(0.0025000000000000005) * c634;
-            let c734: T = c599 + T::constant(0.0125) * c634;
-            let c736: T = c601 + T::constant(0.0625) * c634;
-            let c740: T = c605 + T::constant(0.0025000000000000005) * c635;
-            let c742: T = c607 + T::constant(0.0125) * c635;
-            let c744: T = c609 + T::constant(0.0625) * c635;
-            let c747: T = c639 + T::constant(20.0) * c661;
-            let c748: T = c640 + T::constant(20.0) * c674;
-            let c761: T = self.jac[7][0];
-            let c762: T = self.jac[7][1];
-            let c769: T = self.jac[7][2];
-            let c770: T = self.jac[7][3];
-            let c771: T = self.pen0_h[7][0];
-            let c772: T = self.pen0_h[7][1];
-            let c773: T = self.pen0_h[7][2];
-            let c774: T = self.pen0_g[7][0];
-            let c775: T = self.pen0_g[7][1];
-            let c777: T = c642 + T::constant(0.05) * c761;
-            let c779: T = c644 + T::constant(0.3) * c761;
-            let c781: T = c646 + T::constant(0.05) * c762;
-            let c783: T = c648 + T::constant(0.3) * c762;
-            let c796: T = self.obs[7][0] - reference.track[7][0];
-            let c797: T = T::constant(20.0) * c777;
-            let c802: T = T::constant(20.0) * c779;
-            let c809: T = self.obs[7][1] - reference.track[7][1];
-            let c810: T = T::constant(20.0) * c781;
-            let c815: T = T::constant(20.0) * c783;
-            let c822: T = self.obs[7][2] - reference.track[7][2];
-            let c834: T = c771 * c777 + c772 * c781;
-            let c840: T = c772 * c777 + c773 * c781;
-            let c867: T = c732 + T::constant(0.0025000000000000005) * c769;
-            let c869: T = c734 + T::constant(0.015) * c769;
-            let c871: T = c736 + T::constant(0.09) * c769;
-            let c875: T = c740 + T::constant(0.0025000000000000005) * c770;
-            let c877: T = c742 + T::constant(0.015) * c770;
-            let c879: T = c744 + T::constant(0.09) * c770;
-            let c882: T = c774 + T::constant(20.0) * c796;
-            let c883: T = c775 + T::constant(20.0) * c809;
-            let c896: T = self.jac[8][0];
-            let c897: T = self.jac[8][1];
-            let c904: T = self.jac[8][2];
-            let c905: T = self.jac[8][3];
-            let c906: T = self.pen0_h[8][0];
-            let c907: T = self.pen0_h[8][1];
-            let c908: T = self.pen0_h[8][2];
-            let c909: T = self.pen0_g[8][0];
-            let c910: T = self.pen0_g[8][1];
-            let c912: T = c777 + T::constant(0.05) * c896;
-            let c914: T = c779 + T::constant(0.35) * c896;
-            let c916: T = c781 + T::constant(0.05) * c897;
-            let c918: T = c783 + T::constant(0.35) * c897;
-            let c931: T = self.obs[8][0] - reference.track[8][0];
-            let c932: T = T::constant(20.0) * c912;
-            let c937: T = T::constant(20.0) * c914;
-            let c944: T = self.obs[8][1] - reference.track[8][1];
-            let c945: T = T::constant(20.0) * c916;
-            let c950: T = T::constant(20.0) * c918;
-            let c957: T = self.obs[8][2] - reference.track[8][2];
-            let c969: T = c906 * c912 + c907 * c916;
-            let c975: T = c907 * c912 + c908 * c916;
-            let c1002: T = c867 + T::constant(0.0025000000000000005) * c904;
-            let c1004: T = c869 + T::constant(0.017499999999999998) * c904;
-            let c1006: T = c871 + T::constant(0.12249999999999998) * c904;
-            let c1010: T = c875 + T::constant(0.0025000000000000005) * c905;
-            let c1012: T = c877 + T::constant(0.017499999999999998) * c905;
-            let c1014: T = c879 + T::constant(0.12249999999999998) * c905;
-            let c1017: T = c909 + T::constant(20.0) * c931;
-            let c1018: T = c910 + T::constant(20.0) * c944;
-            let c1031: T = self.jac[9][0];
-            let c1032: T = self.jac[9][1];
-            let c1039: T = self.jac[9][2];
-            let c1040: T = self.jac[9][3];
-            let c1041: T = self.pen0_h[9][0];
-            let c1042: T = self.pen0_h[9][1];
-            let c1043: T = self.pen0_h[9][2];
-            let c1044: T = self.pen0_g[9][0];
-            let c1045: T = self.pen0_g[9][1];
-            let c1047: T = c912 + T::constant(0.05) * c1031;
-            let c1049: T = c914 + T::constant(0.39999999999999997) * c1031;
-            let c1051: T = c916 + T::constant(0.05) * c1032;
-            let c1053: T = c918 + T::constant(0.39999999999999997) * c1032;
-            let c1066: T = self.obs[9][0] - reference.track[9][0];
-            let c1067: T = T::constant(20.0) * c1047;
-            let c1072: T = T::constant(20.0) * c1049;
-            let c1079: T = self.obs[9][1] - reference.track[9][1];
-            let c1080: T = T::constant(20.0) * c1051;
-            let c1085: T = T::constant(20.0) * c1053;
-            let c1092: T = self.obs[9][2] - reference.track[9][2];
-            let c1104: T = c1041 * c1047 + c1042 * c1051;
-            let c1110: T = c1042 * c1047 + c1043 * c1051;
-            let c1137: T = c1002 + T::constant(0.0025000000000000005) * c1039;
-            let c1139: T = c1004 + T::constant(0.02) * c1039;
-            let c1141: T = c1006 + T::constant(0.15999999999999998) * c1039;
-            let c1145: T = c1010 + T::constant(0.0025000000000000005) * c1040;
-            let c1147: T = c1012 + T::constant(0.02) * c1040;
-            let c1149: T = c1014 + T::constant(0.15999999999999998) * c1040;
-            let c1152: T = c1044 + T::constant(20.0) * c1066;
-            let c1153: T = c1045 + T::constant(20.0) * c1079;
-            let c1166: T = self.jac[10][0];
-            let c1167: T = self.jac[10][1];
-            let c1174: T = self.jac[10][2];
-            let c1175: T = self.jac[10][3];
-            let c1176: T = self.pen0_h[10][0];
-            let c1177: T = self.pen0_h[10][1];
-            let c1178: T = self.pen0_h[10][2];
-            let c1179: T = self.pen0_g[10][0];
-            let c1180: T = self.pen0_g[10][1];
-            let c1182: T = c1047 + T::constant(0.05) * c1166;
-            let c1184: T = c1049 + T::constant(0.44999999999999996) * c1166;
-            let c1186: T = c1051 + T::constant(0.05) * c1167;
-            let c1188: T = c1053 + T::constant(0.44999999999999996) * c1167;
-            let c1201: T = self.obs[10][0] - reference.track[10][0];
-            let c1202: T = T::constant(20.0) * c1182;
-            let c1207: T = T::constant(20.0) * c1184;
-            let c1214: T = self.obs[10][1] - reference.track[10][1];
-            let c1215: T = T::constant(20.0) * c1186;
-            let c1220: T = T::constant(20.0) * c1188;
-            let c1227: T = self.obs[10][2] - reference.track[10][2];
-            let c1239: T = c1176 * c1182 + c1177 * c1186;
-            let c1245: T = c1177 * c1182 + c1178 * c1186;
-            let c1272: T = c1137 + T::constant(0.0025000000000000005) * c1174;
-            let c1274: T = c1139 + T::constant(0.0225) * c1174;
-            let c1276: T = c1141 + T::constant(0.20249999999999996) * c1174;
-            let c1280: T = c1145 + T::constant(0.0025000000000000005) * c1175;
-            let c1282: T = c1147 + T::constant(0.0225) * c1175;
-            let c1284: T = c1149 + T::constant(0.20249999999999996) * c1175;
-            let c1287: T = c1179 + T::constant(20.0) * c1201;
-            let c1288: T = c1180 + T::constant(20.0) * c1214;
-            let c1301: T = self.jac[11][0];
-            let c1302: T = self.jac[11][1];
-            let c1309: T = self.jac[11][2];
-            let c1310: T = self.jac[11][3];
-            let c1311: T = self.pen0_h[11][0];
-            let c1312: T = self.pen0_h[11][1];
-            let c1313: T = self.pen0_h[11][2];
-            let c1314: T = self.pen0_g[11][0];
-            let c1315: T = self.pen0_g[11][1];
-            let c1317: T = c1182 + T::constant(0.05) * c1301;
-            let c1319: T = c1184 + T::constant(0.49999999999999994) * c1301;
-            let c1321: T = c1186 + T::constant(0.05) * c1302;
-            let c1323: T = c1188 + T::constant(0.49999999999999994) * c1302;
-            let c1336: T = self.obs[11][0] - reference.track[11][0];
-            let c1337: T = T::constant(20.0) * c1317;
-            let c1342: T = T::constant(20.0) * c1319;
-            let c1349: T = self.obs[11][1] - reference.track[11][1];
-            let c1350: T = T::constant(20.0) * c1321;
-            let c1355: T = T::constant(20.0) * c1323;
-            let c1362: T = self.obs[11][2] - reference.track[11][2];
-            let c1374: T = c1311 * c1317 + c1312 * c1321;
-            let c1380: T = c1312 * c1317 + c1313 * c1321;
-            let c1407: T = c1272 + T::constant(0.0025000000000000005) * c1309;
-            let c1409: T = c1274 + T::constant(0.024999999999999998) * c1309;
-            let c1411: T = c1276 + T::constant(0.24999999999999994) * c1309;
-            let c1415: T = c1280 + T::constant(0.0025000000000000005) * c1310;
-            let c1417: T = c1282 + T::constant(0.024999999999999998) * c1310;
-            let c1419: T = c1284 + T::constant(0.24999999999999994) * c1310;
-            let c1422: T = c1314 + T::constant(20.0) * c1336;
-            let c1423: T = c1315 + T::constant(20.0) * c1349;
-            let c1436: T = self.jac[12][0];
-            let c1437: T = self.jac[12][1];
-            let c1444: T = self.jac[12][2];
-            let c1445: T = self.jac[12][3];
-            let c1446: T = self.pen0_h[12][0];
-            let c1447: T = self.pen0_h[12][1];
-            let c1448: T = self.pen0_h[12][2];
-            let c1449: T = self.pen0_g[12][0];
-            let c1450: T = self.pen0_g[12][1];
-            let c1452: T = c1317 + T::constant(0.05) * c1436;
-            let c1454: T = c1319 + T::constant(0.5499999999999999) * c1436;
-            let c1456: T = c1321 + T::constant(0.05) * c1437;
-            let c1458: T = c1323 + T::constant(0.5499999999999999) * c1437;
-            let c1471: T = self.obs[12][0] - reference.track[12][0];
-            let c1472: T = T::constant(20.0) * c1452;
-            let c1477: T = T::constant(20.0) * c1454;
-            let c1484: T = self.obs[12][1] - reference.track[12][1];
-            let c1485: T = T::constant(20.0) * c1456;
-            let c1490: T = T::constant(20.0) * c1458;
-            let c1497: T = self.obs[12][2] - reference.track[12][2];
-            let c1509: T = c1446 * c1452 + c1447 * c1456;
-            let c1515: T = c1447 * c1452 + c1448 * c1456;
-            let c1542: T = c1407 + T::constant(0.0025000000000000005) * c1444;
-            let c1544: T = c1409 + T::constant(0.027499999999999997) * c1444;
-            let c1546: T = c1411 + T::constant(0.30249999999999994) * c1444;
-            let c1550: T = c1415 + T::constant(0.0025000000000000005) * c1445;
-            let c1552: T = c1417 + T::constant(0.027499999999999997) * c1445;
-            let c1554: T = c1419 + T::constant(0.30249999999999994) * c1445;
-            let c1557: T = c1449 + T::constant(20.0) * c1471;
-            let c1558: T = c1450 + T::constant(20.0) * c1484;
-            let c1571: T = self.jac[13][0];
-            let c1572: T = self.jac[13][1];
-            let c1579: T = self.jac[13][2];
-            let c1580: T = self.jac[13][3];
-            let c1581: T = self.pen0_h[13][0];
-            let c1582: T = self.pen0_h[13][1];
-            let c1583: T = self.pen0_h[13][2];
-            let c1584: T = self.pen0_g[13][0];
-            let c1585: T = self.pen0_g[13][1];
-            let c1587: T = c1452 + T::constant(0.05) * c1571;
-            let c1589: T = c1454 + T::constant(0.6) * c1571;
-            let c1591: T = c1456 + T::constant(0.05) * c1572;
-            let c1593: T = c1458 + T::constant(0.6) * c1572;
-            let c1606: T = self.obs[13][0] - reference.track[13][0];
-            let c1607: T = T::constant(20.0) * c1587;
-            let c1612: T = T::constant(20.0) * c1589;
-            let c1619: T = self.obs[13][1] - reference.track[13][1];
-            let c1620: T = T::constant(20.0) * c1591;
-            let c1625: T = T::constant(20.0) * c1593;
-            let c1632: T = self.obs[13][2] - reference.track[13][2];
-            let c1644: T = c1581 * c1587 + c1582 * c1591;
-            let c1650: T = c1582 * c1587 + c1583 * c1591;
-            let c1677: T = c1542 + T::constant(0.0025000000000000005) * c1579;
-            let c1679: T = c1544 + T::constant(0.03) * c1579;
-            let c1681: T = c1546 + T::constant(0.36) * c1579;
-            let c1685: T = c1550 + T::constant(0.0025000000000000005) * c1580;
-            let c1687: T = c1552 + T::constant(0.03) * c1580;
-            let c1689: T = c1554 + T::constant(0.36) * c1580;
-            let c1692: T = c1584 + T::constant(20.0) * c1606;
-            let c1693: T = c1585 + T::constant(20.0) * c1619;
-            let c1706: T = self.jac[14][0];
-            let c1707: T = self.jac[14][1];
-            let c1714: T = self.jac[14][2];
-            let c1715: T = self.jac[14][3];
-            let c1716: T = self.pen0_h[14][0];
-            let c1717: T = self.pen0_h[14][1];
-            let c1718: T = self.pen0_h[14][2];
-            let c1719: T = self.pen0_g[14][0];
-            let c1720: T = self.pen0_g[14][1];
-            let c1722: T = c1587 + T::constant(0.05) * c1706;
-            let c1724: T = c1589 + T::constant(0.65) * c1706;
-            let c1726: T = c1591 + T::constant(0.05) * c1707;
-            let c1728: T = c1593 + T::constant(0.65) * c1707;
-            let c1741: T = self.obs[14][0] - reference.track[14][0];
-            let c1742: T = T::constant(20.0) * c1722;
-            let c1747: T = T::constant(20.0) * c1724;
-            let c1754: T = self.obs[14][1] - reference.track[14][1];
-            let c1755: T = T::constant(20.0) * c1726;
-            let c1760: T = T::constant(20.0) * c1728;
-            let c1767: T = self.obs[14][2] - reference.track[14][2];
-            let c1779: T = c1716 * c1722 + c1717 * c1726;
-            let c1785: T = c1717 * c1722 + c1718 * c1726;
-            let c1792: T = c7 + moves[0][0] * T::constant(0.2)
-                + T::constant(0.05) * (self.obs[0][2] - reference.track[0][2])
-                + c43 * c67 + c44 * c72 + c78 + c56 * c58 + c57 * c59 + c139 * c140
-                + c151 * c152 + T::constant(0.05) * c163 + c121 * c124 + c122 * c126
-                + c259 * c260 + c272 * c273 + T::constant(0.05) * c285 + c237 * c240
-                + c238 * c244 + c392 * c393 + c405 * c406 + T::constant(0.05) * c418
-                + c372 * c375 + c373 * c379 + c526 * c527 + c539 * c540
-                + T::constant(0.05) * c552 + c504 * c507 + c505 * c511 + c661 * c662
-                + c674 * c675 + T::constant(0.05) * c687 + c639 * c642 + c640 * c646
-                + c796 * c797 + c809 * c810 + T::constant(0.05) * c822 + c774 * c777
-                + c775 * c781 + c931 * c932 + c944 * c945 + T::constant(0.05) * c957
-                + c909 * c912 + c910 * c916 + c1066 * c1067 + c1079 * c1080
-                + T::constant(0.05) * c1092 + c1044 * c1047 + c1045 * c1051
-                + c1201 * c1202 + c1214 * c1215 + T::constant(0.05) * c1227
-                + c1179 * c1182 + c1180 * c1186 + c1336 * c1337 + c1349 * c1350
-                + T::constant(0.05) * c1362 + c1314 * c1317 + c1315 * c1321
-                + c1471 * c1472 + c1484 * c1485 + T::constant(0.05) * c1497
-                + c1449 * c1452 + c1450 * c1456 + c1606 * c1607 + c1619 * c1620
-                + T::constant(0.05) * c1632 + c1584 * c1587 + c1585 * c1591
-                + c1741 * c1742 + c1754 * c1755 + T::constant(0.05) * c1767
-                + c1719 * c1722 + c1720 * c1726;
-            let c1800: T = c7 + moves[1][0] * T::constant(0.2) + c78 + c108 * c139
-                + c109 * c151 + T::constant(0.1) * c163 + c121 * c123 + c122 * c125
-                + c259 * c265 + c272 * c278 + T::constant(0.15000000000000002) * c285
-                + c237 * c242 + c238 * c246 + c392 * c398 + c405 * c411
-                + T::constant(0.2) * c418 + c372 * c377 + c373 * c381 + c526 * c532
-                + c539 * c545 + T::constant(0.25) * c552 + c504 * c509 + c505 * c513
-                + c661 * c667 + c674 * c680 + T::constant(0.3) * c687 + c639 * c644
-                + c640 * c648 + c796 * c802 + c809 * c815 + T::constant(0.35) * c822
-                + c774 * c779 + c775 * c783 + c931 * c937 + c944 * c950
-                + T::constant(0.39999999999999997) * c957 + c909 * c914 + c910 * c918
-                + c1066 * c1072 + c1079 * c1085
-                + T::constant(0.44999999999999996) * c1092 + c1044 * c1049
-                + c1045 * c1053 + c1201 * c1207 + c1214 * c1220
-                + T::constant(0.49999999999999994) * c1227 + c1179 * c1184
-                + c1180 * c1188 + c1336 * c1342 + c1349 * c1355
-                + T::constant(0.5499999999999999) * c1362 + c1314 * c1319 + c1315 * c1323
-                + c1471 * c1477 + c1484 * c1490 + T::constant(0.6) * c1497
-                + c1449 * c1454 + c1450 * c1458 + c1606 * c1612 + c1619 * c1625
-                + T::constant(0.65) * c1632 + c1584 * c1589 + c1585 * c1593
-                + c1741 * c1747 + c1754 * c1760 + T::constant(0.7000000000000001) * c1767
-                + c1719 * c1724 + c1720 * c1728;
-            let c1827: T = c1719 + T::constant(20.0) * c1741;
-            let c1828: T = c1720 + T::constant(20.0) * c1754;
-            let c1838: T = T::constant(0.0025000000000000005)
-                + (T::constant(0.0025000000000000005)
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize> for AsrReplannerState<S> {
+        fn to_array(&self) -> [S; 3usize] {
+            AsrReplannerState::to_array(self)
+        }
+        fn from_array(values: [S; 3usize]) -> Self {
+            AsrReplannerState::from_array(values)
+        }
+    }
+    impl<S: Copy> AsrReplannerInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 1usize] {
+            [self.r]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 1usize]) -> Self {
+            Self { r: values[0usize] }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 1usize> for AsrReplannerInput<S> {
+        fn to_array(&self) -> [S; 1usize] {
+            AsrReplannerInput::to_array(self)
+        }
+        fn from_array(values: [S; 1usize]) -> Self {
+            AsrReplannerInput::from_array(values)
+        }
+    }
+    impl<S: Copy> AsrReplannerObstaclesEntry<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 3usize] {
+            [self.ox, self.oy, self.radius]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 3usize]) -> Self {
+            Self {
+                ox: values[0usize],
+                oy: values[1usize],
+                radius: values[2usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize>
+    for AsrReplannerObstaclesEntry<S> {
+        fn to_array(&self) -> [S; 3usize] {
+            AsrReplannerObstaclesEntry::to_array(self)
+        }
+        fn from_array(values: [S; 3usize]) -> Self {
+            AsrReplannerObstaclesEntry::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for AsrReplannerParams<S> {
+        fn default() -> Self {
+            Self {
+                u0: S::default(),
+                s_obs: S::default(),
+                cx: S::default(),
+                cy: S::default(),
+                obstacles: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy> AsrReplannerParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 4usize] {
+            [self.u0, self.s_obs, self.cx, self.cy]
+        }
+    }
+    impl<S: Copy + Default> AsrReplannerParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 4usize]) -> Self {
+            Self {
+                u0: values[0usize],
+                s_obs: values[1usize],
+                cx: values[2usize],
+                cy: values[3usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> AsrReplannerParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+                && self
+                    .obstacles
+                    .as_slice()
+                    .iter()
+                    .all(|e| {
+                        e.to_array().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+                    })
+        }
+    }
+    impl<S: Copy + Default> Default for AsrReplannerReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 3usize]; 15usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> AsrReplannerReference<S> {
+        /// The same reference row at every stage.
+        pub fn constant(row: [S; 3usize]) -> Self {
+            Self {
+                track: [row; 15usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl AsrReplanner {
+        /// Number of states.
+        pub const STATES: usize = 3usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 1usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 4usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 15usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 2usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 3usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 0usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 0usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 2usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 0usize;
+        ///Penalty 0 at a state (and an entry of its array): its value, its gradient in its arguments `(x, y)` and their Hessian (packed lower triangle).
+        #[inline]
+        pub fn penalty0<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 4usize],
+            e: &[S; 3usize],
+        ) -> (S, [S; 2usize], [S; 3usize]) {
+            let t4: S = p[0];
+            let t26: S = x[0] - e[0];
+            let t28: S = x[1] - e[1];
+            let t34: S = ::mpc_runtime::Scalar::sqrt(
+                t26 * t26 + t28 * t28 + S::constant(0.0001),
+            );
+            let t35: S = t34 - e[2];
+            let t38: S = ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t35 * t35);
+            let t39: S = t35 + t38;
+            let t44: S = S::constant(0.01) + t39 * t39 * S::constant(0.25);
+            let t44_inv: S = S::constant(1.0) / t44;
+            let t45: S = p[1] * (t4 * t4) * t44_inv;
+            let t53: S = t26 * S::constant(2.0);
+            let t54: S = t34 * S::constant(2.0);
+            let t54_inv: S = S::constant(1.0) / t54;
+            let t56: S = t35 * S::constant(2.0);
+            let t58: S = t38 * S::constant(2.0);
+            let t58_inv: S = S::constant(1.0) / t58;
+            let t61: S = t39 * S::constant(2.0);
+            let t67: S = t28 * S::constant(2.0);
+            let t80: S = t54_inv;
+            let t82: S = t56 * t80 * t58_inv;
+            let t83: S = t80 + t82;
+            let t85: S = S::constant(0.25) * (t61 * t83);
+            let t88: S = -(t45 * t85) * t44_inv;
+            let t132: S = t80 * (S::constant(2.0) * t80);
+            let t134: S = -t132 * t54_inv;
+            let t145: S = t85 * t88;
+            let t150: S = (-(t145
+                + t45
+                    * (S::constant(0.25)
+                        * (t83 * (S::constant(2.0) * t83)
+                            + t61
+                                * (t134
+                                    + (t132 + t56 * t134 - t82 * (S::constant(2.0) * t82))
+                                        * t58_inv)))) - t145) * t44_inv;
+            let t151: S = t53 * t88;
+            let t152: S = t67 * t88;
+            let t155: S = S::constant(2.0) * t88;
+            let t156: S = t150 * (t53 * t53) + t155;
+            let t203: S = t150 * (t53 * t67);
+            let t206: S = t155 + t150 * (t67 * t67);
+            (t45, [t151, t152], [t156, t203, t206])
+        }
+        ///Penalty 0's value alone (what the objective sums).
+        #[inline]
+        pub fn penalty0_value<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 4usize],
+            e: &[S; 3usize],
+        ) -> S {
+            let t4: S = p[0];
+            let t26: S = x[0] - e[0];
+            let t28: S = x[1] - e[1];
+            let t35: S = ::mpc_runtime::Scalar::sqrt(
+                t26 * t26 + t28 * t28 + S::constant(0.0001),
+            ) - e[2];
+            let t39: S = t35
+                + ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t35 * t35);
+            let t45: S = p[1] * (t4 * t4)
+                / (S::constant(0.01) + t39 * t39 * S::constant(0.25));
+            t45
+        }
+        ///Penalty 0's value and gradient (what the objective's gradient sums), without its Hessian.
+        #[inline]
+        pub fn penalty0_gradient<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 4usize],
+            e: &[S; 3usize],
+        ) -> (S, [S; 2usize]) {
+            let t4: S = p[0];
+            let t26: S = x[0] - e[0];
+            let t28: S = x[1] - e[1];
+            let t34: S = ::mpc_runtime::Scalar::sqrt(
+                t26 * t26 + t28 * t28 + S::constant(0.0001),
+            );
+            let t35: S = t34 - e[2];
+            let t38: S = ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t35 * t35);
+            let t39: S = t35 + t38;
+            let t44: S = S::constant(0.01) + t39 * t39 * S::constant(0.25);
+            let t44_inv: S = S::constant(1.0) / t44;
+            let t45: S = p[1] * (t4 * t4) * t44_inv;
+            let t80: S = S::constant(1.0) / (t34 * S::constant(2.0));
+            let t88: S = -(t45
+                * (S::constant(0.25)
+                    * (t39 * S::constant(2.0)
+                        * (t80
+                            + t35 * S::constant(2.0) * t80 / (t38 * S::constant(2.0))))))
+                * t44_inv;
+            let t151: S = t26 * S::constant(2.0) * t88;
+            let t152: S = t28 * S::constant(2.0) * t88;
+            (t45, [t151, t152])
+        }
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 1usize],
+            p: &[S; 4usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = p[0];
+            let t10: S = p[2] + t4 * ::mpc_runtime::Scalar::cos(t2);
+            let t13: S = p[3] + t4 * ::mpc_runtime::Scalar::sin(t2);
+            [t10, t13, t3]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 1usize],
+            p: &[S; 4usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t4: S = p[0];
+            let t16: S = x[0]
+                + (p[2] + t4 * ::mpc_runtime::Scalar::cos(t2)) * S::constant(0.05);
+            let t18: S = x[1]
+                + (p[3] + t4 * ::mpc_runtime::Scalar::sin(t2)) * S::constant(0.05);
+            let t20: S = t2 + u[0] * S::constant(0.05);
+            [t16, t18, t20]
+        }
+        /// The declared outputs.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 4usize],
+        ) -> [S; 0usize] {
+            []
+        }
+        ///The step and its Jacobian's 2 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing), then the 2 non-constant entries of its Hessians in `(x, u)` (for the exact Hessian: state by state, packed lower triangles).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 1usize],
+            p: &[S; 4usize],
+        ) -> ([S; 3usize], [S; 4usize]) {
+            let t2: S = x[2];
+            let t4: S = p[0];
+            let t8: S = ::mpc_runtime::Scalar::cos(t2);
+            let t9: S = t4 * t8;
+            let t11: S = ::mpc_runtime::Scalar::sin(t2);
+            let t16: S = x[0] + (p[2] + t9) * S::constant(0.05);
+            let t18: S = x[1] + (p[3] + t4 * t11) * S::constant(0.05);
+            let t20: S = t2 + u[0] * S::constant(0.05);
+            let t50: S = S::constant(0.05) * (t4 * -t11);
+            let t51: S = t9 * S::constant(0.05);
+            let t79: S = S::constant(0.05) * (t4 * -t8);
+            ([t16, t18, t20], [t50, t51, t79, t50])
+        }
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 4usize],
+        ) -> ([S; 3usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            ([t0, t1, t2], [])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 4usize],
+        ) -> [S; 3usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            [t0, t1, t2]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for AsrReplanner<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "AsrReplanner",
+            states: &["x", "y", "theta"],
+            inputs: &["r"],
+            params: &["u0", "s_obs", "cx", "cy"],
+            outputs: &[],
+            prediction: 15usize,
+            control: 2usize,
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::State(0usize),
+                ::mpc_runtime::mpc::Quantity::State(1usize),
+                ::mpc_runtime::mpc::Quantity::State(2usize),
+            ],
+            track: &[
+                (::mpc_runtime::mpc::Quantity::State(0usize), 10f64),
+                (::mpc_runtime::mpc::Quantity::State(1usize), 10f64),
+                (::mpc_runtime::mpc::Quantity::State(2usize), 0.5f64),
+            ],
+            terminal: &[],
+            input_weight: &[0.1f64],
+            input_rate_weight: &[0f64],
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-0.5f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(0.5f64),
+                    soft: None,
+                },
+            ],
+            penalties: &[Some(0usize)],
+            arrays: &[("obstacles", 16usize, &["ox", "oy", "radius"])],
+            mode: ::mpc_runtime::mpc::Mode::Sqp {
+                max_iter: 50usize,
+                tol: 0.00000001f64,
+            },
+            warm_start: ::mpc_runtime::mpc::WarmStart::Previous,
+        };
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 4usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&AsrReplanner::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 4usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&AsrReplanner::outputs(&x, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 4usize] = ::core::array::from_fn(|i| p[i]);
+            match j {
+                0usize => {
+                    AsrReplanner::penalty0(
+                            &x,
+                            &p,
+                            &::core::array::from_fn::<S, 3usize, _>(|i| entry[i]),
+                        )
+                        .0
+                }
+                _ => panic!("penalty {j} of {}", 1usize),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for AsrReplannerKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 15usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+                pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+                pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private::Kernels<T, 1usize, 2usize, 2usize, 0usize>
+    for AsrReplannerKernels<T> {
+        type State = AsrReplannerState<T>;
+        type Reference = AsrReplannerReference<T>;
+        type Params = AsrReplannerParams<T>;
+        type States = [[T; 3usize]; 15usize];
+        const LINEARIZATION_OPERATIONS: usize = AsrReplanner::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = AsrReplanner::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = AsrReplanner::OBJECTIVE_OPERATIONS;
+        const EXACT_HESSIAN: bool = true;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 2usize, 0usize>) {}
+        fn check(
+            state: &AsrReplannerState<T>,
+            reference: &AsrReplannerReference<T>,
+            params: &AsrReplannerParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 1usize]; 2usize],
+            state: &AsrReplannerState<T>,
+            reference: &AsrReplannerReference<T>,
+            params: &AsrReplannerParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..15usize {
+                let u = moves[k.min(1usize)];
+                let (next, jac) = AsrReplanner::linearize(&self.xbar[k], &u, &p);
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+                let (obs, obs_jac) = AsrReplanner::observe(&next, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[2usize] - reference.track[k][2usize];
+                cost += T::constant(0.5) * e * e;
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                let mut h = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+                let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+                for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
+                    let (value, grad, hess) = AsrReplanner::penalty0(&next, &p, &e);
+                    cost += value;
+                    for i in 0..3usize {
+                        h[i] += hess[i];
+                    }
+                    for i in 0..2usize {
+                        g[i] += grad[i];
+                    }
+                }
+                finite_model = finite_model & finite(&h) & finite(&g);
+                self.pen0_h[k] = h;
+                self.pen0_g[k] = g;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..2usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 2usize, 0usize>,
+            moves: &[[T; 1usize]; 2usize],
+            reference: &AsrReplannerReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c7: T = uref[0] * T::constant(-0.2);
+                let c43: T = self.jac[1][0];
+                let c44: T = self.jac[1][1];
+                let c54: T = self.pen0_h[1][1];
+                let c56: T = self.pen0_g[1][0];
+                let c57: T = self.pen0_g[1][1];
+                let c58: T = T::constant(0.05) * c43;
+                let c59: T = T::constant(0.05) * c44;
+                let c67: T = self.obs[1][0] - reference.track[1][0];
+                let c72: T = self.obs[1][1] - reference.track[1][1];
+                let c78: T = T::constant(0.05)
+                    * (self.obs[1][2] - reference.track[1][2]);
+                let c97: T = T::constant(0.0025000000000000005) * self.jac[1][2];
+                let c99: T = T::constant(0.0025000000000000005) * self.jac[1][3];
+                let c108: T = self.jac[2][0];
+                let c109: T = self.jac[2][1];
+                let c118: T = self.pen0_h[2][0];
+                let c119: T = self.pen0_h[2][1];
+                let c120: T = self.pen0_h[2][2];
+                let c121: T = self.pen0_g[2][0];
+                let c122: T = self.pen0_g[2][1];
+                let c123: T = T::constant(0.05) * c108;
+                let c124: T = c58 + c123;
+                let c125: T = T::constant(0.05) * c109;
+                let c126: T = c59 + c125;
+                let c139: T = self.obs[2][0] - reference.track[2][0];
+                let c140: T = T::constant(20.0) * c124;
+                let c151: T = self.obs[2][1] - reference.track[2][1];
+                let c152: T = T::constant(20.0) * c126;
+                let c163: T = self.obs[2][2] - reference.track[2][2];
+                let c175: T = c118 * c124 + c119 * c126;
+                let c181: T = c119 * c124 + c120 * c126;
+                let c206: T = T::constant(0.0025000000000000005) * self.jac[2][2];
+                let c207: T = c97 + c206;
+                let c209: T = T::constant(0.0025000000000000005) * self.jac[2][3];
+                let c210: T = c99 + c209;
+                let c213: T = c121 + T::constant(20.0) * c139;
+                let c214: T = c122 + T::constant(20.0) * c151;
+                let c220: T = c206 * c213 + c209 * c214;
+                let c224: T = self.jac[3][0];
+                let c225: T = self.jac[3][1];
+                let c232: T = self.jac[3][2];
+                let c233: T = self.jac[3][3];
+                let c234: T = self.pen0_h[3][0];
+                let c235: T = self.pen0_h[3][1];
+                let c236: T = self.pen0_h[3][2];
+                let c237: T = self.pen0_g[3][0];
+                let c238: T = self.pen0_g[3][1];
+                let c240: T = c124 + T::constant(0.05) * c224;
+                let c242: T = c123 + T::constant(0.1) * c224;
+                let c244: T = c126 + T::constant(0.05) * c225;
+                let c246: T = c125 + T::constant(0.1) * c225;
+                let c259: T = self.obs[3][0] - reference.track[3][0];
+                let c260: T = T::constant(20.0) * c240;
+                let c265: T = T::constant(20.0) * c242;
+                let c272: T = self.obs[3][1] - reference.track[3][1];
+                let c273: T = T::constant(20.0) * c244;
+                let c278: T = T::constant(20.0) * c246;
+                let c285: T = self.obs[3][2] - reference.track[3][2];
+                let c297: T = c234 * c240 + c235 * c244;
+                let c303: T = c235 * c240 + c236 * c244;
+                let c330: T = c207 + T::constant(0.0025000000000000005) * c232;
+                let c332: T = c206 + T::constant(0.005000000000000001) * c232;
+                let c334: T = c206 + T::constant(0.010000000000000002) * c232;
+                let c338: T = c210 + T::constant(0.0025000000000000005) * c233;
+                let c340: T = c209 + T::constant(0.005000000000000001) * c233;
+                let c342: T = c209 + T::constant(0.010000000000000002) * c233;
+                let c345: T = c237 + T::constant(20.0) * c259;
+                let c346: T = c238 + T::constant(20.0) * c272;
+                let c359: T = self.jac[4][0];
+                let c360: T = self.jac[4][1];
+                let c367: T = self.jac[4][2];
+                let c368: T = self.jac[4][3];
+                let c369: T = self.pen0_h[4][0];
+                let c370: T = self.pen0_h[4][1];
+                let c371: T = self.pen0_h[4][2];
+                let c372: T = self.pen0_g[4][0];
+                let c373: T = self.pen0_g[4][1];
+                let c375: T = c240 + T::constant(0.05) * c359;
+                let c377: T = c242 + T::constant(0.15000000000000002) * c359;
+                let c379: T = c244 + T::constant(0.05) * c360;
+                let c381: T = c246 + T::constant(0.15000000000000002) * c360;
+                let c392: T = self.obs[4][0] - reference.track[4][0];
+                let c393: T = T::constant(20.0) * c375;
+                let c398: T = T::constant(20.0) * c377;
+                let c405: T = self.obs[4][1] - reference.track[4][1];
+                let c406: T = T::constant(20.0) * c379;
+                let c411: T = T::constant(20.0) * c381;
+                let c418: T = self.obs[4][2] - reference.track[4][2];
+                let c429: T = c369 * c375 + c370 * c379;
+                let c435: T = c370 * c375 + c371 * c379;
+                let c462: T = c330 + T::constant(0.0025000000000000005) * c367;
+                let c464: T = c332 + T::constant(0.0075000000000000015) * c367;
+                let c466: T = c334 + T::constant(0.022500000000000006) * c367;
+                let c470: T = c338 + T::constant(0.0025000000000000005) * c368;
+                let c472: T = c340 + T::constant(0.0075000000000000015) * c368;
+                let c474: T = c342 + T::constant(0.022500000000000006) * c368;
+                let c477: T = c372 + T::constant(20.0) * c392;
+                let c478: T = c373 + T::constant(20.0) * c405;
+                let c491: T = self.jac[5][0];
+                let c492: T = self.jac[5][1];
+                let c499: T = self.jac[5][2];
+                let c500: T = self.jac[5][3];
+                let c501: T = self.pen0_h[5][0];
+                let c502: T = self.pen0_h[5][1];
+                let c503: T = self.pen0_h[5][2];
+                let c504: T = self.pen0_g[5][0];
+                let c505: T = self.pen0_g[5][1];
+                let c507: T = c375 + T::constant(0.05) * c491;
+                let c509: T = c377 + T::constant(0.2) * c491;
+                let c511: T = c379 + T::constant(0.05) * c492;
+                let c513: T = c381 + T::constant(0.2) * c492;
+                let c526: T = self.obs[5][0] - reference.track[5][0];
+                let c527: T = T::constant(20.0) * c507;
+                let c532: T = T::constant(20.0) * c509;
+                let c539: T = self.obs[5][1] - reference.track[5][1];
+                let c540: T = T::constant(20.0) * c511;
+                let c545: T = T::constant(20.0) * c513;
+                let c552: T = self.obs[5][2] - reference.track[5][2];
+                let c564: T = c501 * c507 + c502 * c511;
+                let c570: T = c502 * c507 + c503 * c511;
+                let c597: T = c462 + T::constant(0.0025000000000000005) * c499;
+                let c599: T = c464 + T::constant(0.010000000000000002) * c499;
+                let c601: T = c466 + T::constant(0.04000000000000001) * c499;
+                let c605: T = c470 + T::constant(0.0025000000000000005) * c500;
+                let c607: T = c472 + T::constant(0.010000000000000002) * c500;
+                let c609: T = c474 + T::constant(0.04000000000000001) * c500;
+                let c612: T = c504 + T::constant(20.0) * c526;
+                let c613: T = c505 + T::constant(20.0) * c539;
+                let c626: T = self.jac[6][0];
+                let c627: T = self.jac[6][1];
+                let c634: T = self.jac[6][2];
+                let c635: T = self.jac[6][3];
+                let c636: T = self.pen0_h[6][0];
+                let c637: T = self.pen0_h[6][1];
+                let c638: T = self.pen0_h[6][2];
+                let c639: T = self.pen0_g[6][0];
+                let c640: T = self.pen0_g[6][1];
+                let c642: T = c507 + T::constant(0.05) * c626;
+                let c644: T = c509 + T::constant(0.25) * c626;
+                let c646: T = c511 + T::constant(0.05) * c627;
+                let c648: T = c513 + T::constant(0.25) * c627;
+                let c661: T = self.obs[6][0] - reference.track[6][0];
+                let c662: T = T::constant(20.0) * c642;
+                let c667: T = T::constant(20.0) * c644;
+                let c674: T = self.obs[6][1] - reference.track[6][1];
+                let c675: T = T::constant(20.0) * c646;
+                let c680: T = T::constant(20.0) * c648;
+                let c687: T = self.obs[6][2] - reference.track[6][2];
+                let c699: T = c636 * c642 + c637 * c646;
+                let c705: T = c637 * c642 + c638 * c646;
+                let c732: T = c597 + T::constant(0.0025000000000000005) * c634;
+                let c734: T = c599 + T::constant(0.0125) * c634;
+                let c736: T = c601 + T::constant(0.0625) * c634;
+                let c740: T = c605 + T::constant(0.0025000000000000005) * c635;
+                let c742: T = c607 + T::constant(0.0125) * c635;
+                let c744: T = c609 + T::constant(0.0625) * c635;
+                let c747: T = c639 + T::constant(20.0) * c661;
+                let c748: T = c640 + T::constant(20.0) * c674;
+                let c761: T = self.jac[7][0];
+                let c762: T = self.jac[7][1];
+                let c769: T = self.jac[7][2];
+                let c770: T = self.jac[7][3];
+                let c771: T = self.pen0_h[7][0];
+                let c772: T = self.pen0_h[7][1];
+                let c773: T = self.pen0_h[7][2];
+                let c774: T = self.pen0_g[7][0];
+                let c775: T = self.pen0_g[7][1];
+                let c777: T = c642 + T::constant(0.05) * c761;
+                let c779: T = c644 + T::constant(0.3) * c761;
+                let c781: T = c646 + T::constant(0.05) * c762;
+                let c783: T = c648 + T::constant(0.3) * c762;
+                let c796: T = self.obs[7][0] - reference.track[7][0];
+                let c797: T = T::constant(20.0) * c777;
+                let c802: T = T::constant(20.0) * c779;
+                let c809: T = self.obs[7][1] - reference.track[7][1];
+                let c810: T = T::constant(20.0) * c781;
+                let c815: T = T::constant(20.0) * c783;
+                let c822: T = self.obs[7][2] - reference.track[7][2];
+                let c834: T = c771 * c777 + c772 * c781;
+                let c840: T = c772 * c777 + c773 * c781;
+                let c867: T = c732 + T::constant(0.0025000000000000005) * c769;
+                let c869: T = c734 + T::constant(0.015) * c769;
+                let c871: T = c736 + T::constant(0.09) * c769;
+                let c875: T = c740 + T::constant(0.0025000000000000005) * c770;
+                let c877: T = c742 + T::constant(0.015) * c770;
+                let c879: T = c744 + T::constant(0.09) * c770;
+                let c882: T = c774 + T::constant(20.0) * c796;
+                let c883: T = c775 + T::constant(20.0) * c809;
+                let c896: T = self.jac[8][0];
+                let c897: T = self.jac[8][1];
+                let c904: T = self.jac[8][2];
+                let c905: T = self.jac[8][3];
+                let c906: T = self.pen0_h[8][0];
+                let c907: T = self.pen0_h[8][1];
+                let c908: T = self.pen0_h[8][2];
+                let c909: T = self.pen0_g[8][0];
+                let c910: T = self.pen0_g[8][1];
+                let c912: T = c777 + T::constant(0.05) * c896;
+                let c914: T = c779 + T::constant(0.35) * c896;
+                let c916: T = c781 + T::constant(0.05) * c897;
+                let c918: T = c783 + T::constant(0.35) * c897;
+                let c931: T = self.obs[8][0] - reference.track[8][0];
+                let c932: T = T::constant(20.0) * c912;
+                let c937: T = T::constant(20.0) * c914;
+                let c944: T = self.obs[8][1] - reference.track[8][1];
+                let c945: T = T::constant(20.0) * c916;
+                let c950: T = T::constant(20.0) * c918;
+                let c957: T = self.obs[8][2] - reference.track[8][2];
+                let c969: T = c906 * c912 + c907 * c916;
+                let c975: T = c907 * c912 + c908 * c916;
+                let c1002: T = c867 + T::constant(0.0025000000000000005) * c904;
+                let c1004: T = c869 + T::constant(0.017499999999999998) * c904;
+                let c1006: T = c871 + T::constant(0.12249999999999998) * c904;
+                let c1010: T = c875 + T::constant(0.0025000000000000005) * c905;
+                let c1012: T = c877 + T::constant(0.017499999999999998) * c905;
+                let c1014: T = c879 + T::constant(0.12249999999999998) * c905;
+                let c1017: T = c909 + T::constant(20.0) * c931;
+                let c1018: T = c910 + T::constant(20.0) * c944;
+                let c1031: T = self.jac[9][0];
+                let c1032: T = self.jac[9][1];
+                let c1039: T = self.jac[9][2];
+                let c1040: T = self.jac[9][3];
+                let c1041: T = self.pen0_h[9][0];
+                let c1042: T = self.pen0_h[9][1];
+                let c1043: T = self.pen0_h[9][2];
+                let c1044: T = self.pen0_g[9][0];
+                let c1045: T = self.pen0_g[9][1];
+                let c1047: T = c912 + T::constant(0.05) * c1031;
+                let c1049: T = c914 + T::constant(0.39999999999999997) * c1031;
+                let c1051: T = c916 + T::constant(0.05) * c1032;
+                let c1053: T = c918 + T::constant(0.39999999999999997) * c1032;
+                let c1066: T = self.obs[9][0] - reference.track[9][0];
+                let c1067: T = T::constant(20.0) * c1047;
+                let c1072: T = T::constant(20.0) * c1049;
+                let c1079: T = self.obs[9][1] - reference.track[9][1];
+                let c1080: T = T::constant(20.0) * c1051;
+                let c1085: T = T::constant(20.0) * c1053;
+                let c1092: T = self.obs[9][2] - reference.track[9][2];
+                let c1104: T = c1041 * c1047 + c1042 * c1051;
+                let c1110: T = c1042 * c1047 + c1043 * c1051;
+                let c1137: T = c1002 + T::constant(0.0025000000000000005) * c1039;
+                let c1139: T = c1004 + T::constant(0.02) * c1039;
+                let c1141: T = c1006 + T::constant(0.15999999999999998) * c1039;
+                let c1145: T = c1010 + T::constant(0.0025000000000000005) * c1040;
+                let c1147: T = c1012 + T::constant(0.02) * c1040;
+                let c1149: T = c1014 + T::constant(0.15999999999999998) * c1040;
+                let c1152: T = c1044 + T::constant(20.0) * c1066;
+                let c1153: T = c1045 + T::constant(20.0) * c1079;
+                let c1166: T = self.jac[10][0];
+                let c1167: T = self.jac[10][1];
+                let c1174: T = self.jac[10][2];
+                let c1175: T = self.jac[10][3];
+                let c1176: T = self.pen0_h[10][0];
+                let c1177: T = self.pen0_h[10][1];
+                let c1178: T = self.pen0_h[10][2];
+                let c1179: T = self.pen0_g[10][0];
+                let c1180: T = self.pen0_g[10][1];
+                let c1182: T = c1047 + T::constant(0.05) * c1166;
+                let c1184: T = c1049 + T::constant(0.44999999999999996) * c1166;
+                let c1186: T = c1051 + T::constant(0.05) * c1167;
+                let c1188: T = c1053 + T::constant(0.44999999999999996) * c1167;
+                let c1201: T = self.obs[10][0] - reference.track[10][0];
+                let c1202: T = T::constant(20.0) * c1182;
+                let c1207: T = T::constant(20.0) * c1184;
+                let c1214: T = self.obs[10][1] - reference.track[10][1];
+                let c1215: T = T::constant(20.0) * c1186;
+                let c1220: T = T::constant(20.0) * c1188;
+                let c1227: T = self.obs[10][2] - reference.track[10][2];
+                let c1239: T = c1176 * c1182 + c1177 * c1186;
+                let c1245: T = c1177 * c1182 + c1178 * c1186;
+                let c1272: T = c1137 + T::constant(0.0025000000000000005) * c1174;
+                let c1274: T = c1139 + T::constant(0.0225) * c1174;
+                let c1276: T = c1141 + T::constant(0.20249999999999996) * c1174;
+                let c1280: T = c1145 + T::constant(0.0025000000000000005) * c1175;
+                let c1282: T = c1147 + T::constant(0.0225) * c1175;
+                let c1284: T = c1149 + T::constant(0.20249999999999996) * c1175;
+                let c1287: T = c1179 + T::constant(20.0) * c1201;
+                let c1288: T = c1180 + T::constant(20.0) * c1214;
+                let c1301: T = self.jac[11][0];
+                let c1302: T = self.jac[11][1];
+                let c1309: T = self.jac[11][2];
+                let c1310: T = self.jac[11][3];
+                let c1311: T = self.pen0_h[11][0];
+                let c1312: T = self.pen0_h[11][1];
+                let c1313: T = self.pen0_h[11][2];
+                let c1314: T = self.pen0_g[11][0];
+                let c1315: T = self.pen0_g[11][1];
+                let c1317: T = c1182 + T::constant(0.05) * c1301;
+                let c1319: T = c1184 + T::constant(0.49999999999999994) * c1301;
+                let c1321: T = c1186 + T::constant(0.05) * c1302;
+                let c1323: T = c1188 + T::constant(0.49999999999999994) * c1302;
+                let c1336: T = self.obs[11][0] - reference.track[11][0];
+                let c1337: T = T::constant(20.0) * c1317;
+                let c1342: T = T::constant(20.0) * c1319;
+                let c1349: T = self.obs[11][1] - reference.track[11][1];
+                let c1350: T = T::constant(20.0) * c1321;
+                let c1355: T = T::constant(20.0) * c1323;
+                let c1362: T = self.obs[11][2] - reference.track[11][2];
+                let c1374: T = c1311 * c1317 + c1312 * c1321;
+                let c1380: T = c1312 * c1317 + c1313 * c1321;
+                let c1407: T = c1272 + T::constant(0.0025000000000000005) * c1309;
+                let c1409: T = c1274 + T::constant(0.024999999999999998) * c1309;
+                let c1411: T = c1276 + T::constant(0.24999999999999994) * c1309;
+                let c1415: T = c1280 + T::constant(0.0025000000000000005) * c1310;
+                let c1417: T = c1282 + T::constant(0.024999999999999998) * c1310;
+                let c1419: T = c1284 + T::constant(0.24999999999999994) * c1310;
+                let c1422: T = c1314 + T::constant(20.0) * c1336;
+                let c1423: T = c1315 + T::constant(20.0) * c1349;
+                let c1436: T = self.jac[12][0];
+                let c1437: T = self.jac[12][1];
+                let c1444: T = self.jac[12][2];
+                let c1445: T = self.jac[12][3];
+                let c1446: T = self.pen0_h[12][0];
+                let c1447: T = self.pen0_h[12][1];
+                let c1448: T = self.pen0_h[12][2];
+                let c1449: T = self.pen0_g[12][0];
+                let c1450: T = self.pen0_g[12][1];
+                let c1452: T = c1317 + T::constant(0.05) * c1436;
+                let c1454: T = c1319 + T::constant(0.5499999999999999) * c1436;
+                let c1456: T = c1321 + T::constant(0.05) * c1437;
+                let c1458: T = c1323 + T::constant(0.5499999999999999) * c1437;
+                let c1471: T = self.obs[12][0] - reference.track[12][0];
+                let c1472: T = T::constant(20.0) * c1452;
+                let c1477: T = T::constant(20.0) * c1454;
+                let c1484: T = self.obs[12][1] - reference.track[12][1];
+                let c1485: T = T::constant(20.0) * c1456;
+                let c1490: T = T::constant(20.0) * c1458;
+                let c1497: T = self.obs[12][2] - reference.track[12][2];
+                let c1509: T = c1446 * c1452 + c1447 * c1456;
+                let c1515: T = c1447 * c1452 + c1448 * c1456;
+                let c1542: T = c1407 + T::constant(0.0025000000000000005) * c1444;
+                let c1544: T = c1409 + T::constant(0.027499999999999997) * c1444;
+                let c1546: T = c1411 + T::constant(0.30249999999999994) * c1444;
+                let c1550: T = c1415 + T::constant(0.0025000000000000005) * c1445;
+                let c1552: T = c1417 + T::constant(0.027499999999999997) * c1445;
+                let c1554: T = c1419 + T::constant(0.30249999999999994) * c1445;
+                let c1557: T = c1449 + T::constant(20.0) * c1471;
+                let c1558: T = c1450 + T::constant(20.0) * c1484;
+                let c1571: T = self.jac[13][0];
+                let c1572: T = self.jac[13][1];
+                let c1579: T = self.jac[13][2];
+                let c1580: T = self.jac[13][3];
+                let c1581: T = self.pen0_h[13][0];
+                let c1582: T = self.pen0_h[13][1];
+                let c1583: T = self.pen0_h[13][2];
+                let c1584: T = self.pen0_g[13][0];
+                let c1585: T = self.pen0_g[13][1];
+                let c1587: T = c1452 + T::constant(0.05) * c1571;
+                let c1589: T = c1454 + T::constant(0.6) * c1571;
+                let c1591: T = c1456 + T::constant(0.05) * c1572;
+                let c1593: T = c1458 + T::constant(0.6) * c1572;
+                let c1606: T = self.obs[13][0] - reference.track[13][0];
+                let c1607: T = T::constant(20.0) * c1587;
+                let c1612: T = T::constant(20.0) * c1589;
+                let c1619: T = self.obs[13][1] - reference.track[13][1];
+                let c1620: T = T::constant(20.0) * c1591;
+                let c1625: T = T::constant(20.0) * c1593;
+                let c1632: T = self.obs[13][2] - reference.track[13][2];
+                let c1644: T = c1581 * c1587 + c1582 * c1591;
+                let c1650: T = c1582 * c1587 + c1583 * c1591;
+                let c1677: T = c1542 + T::constant(0.0025000000000000005) * c1579;
+                let c1679: T = c1544 + T::constant(0.03) * c1579;
+                let c1681: T = c1546 + T::constant(0.36) * c1579;
+                let c1685: T = c1550 + T::constant(0.0025000000000000005) * c1580;
+                let c1687: T = c1552 + T::constant(0.03) * c1580;
+                let c1689: T = c1554 + T::constant(0.36) * c1580;
+                let c1692: T = c1584 + T::constant(20.0) * c1606;
+                let c1693: T = c1585 + T::constant(20.0) * c1619;
+                let c1706: T = self.jac[14][0];
+                let c1707: T = self.jac[14][1];
+                let c1714: T = self.jac[14][2];
+                let c1715: T = self.jac[14][3];
+                let c1716: T = self.pen0_h[14][0];
+                let c1717: T = self.pen0_h[14][1];
+                let c1718: T = self.pen0_h[14][2];
+                let c1719: T = self.pen0_g[14][0];
+                let c1720: T = self.pen0_g[14][1];
+                let c1722: T = c1587 + T::constant(0.05) * c1706;
+                let c1724: T = c1589 + T::constant(0.65) * c1706;
+                let c1726: T = c1591 + T::constant(0.05) * c1707;
+                let c1728: T = c1593 + T::constant(0.65) * c1707;
+                let c1741: T = self.obs[14][0] - reference.track[14][0];
+                let c1742: T = T::constant(20.0) * c1722;
+                let c1747: T = T::constant(20.0) * c1724;
+                let c1754: T = self.obs[14][1] - reference.track[14][1];
+                let c1755: T = T::constant(20.0) * c1726;
+                let c1760: T = T::constant(20.0) * c1728;
+                let c1767: T = self.obs[14][2] - reference.track[14][2];
+                let c1779: T = c1716 * c1722 + c1717 * c1726;
+                let c1785: T = c1717 * c1722 + c1718 * c1726;
+                let c1792: T = c7 + moves[0][0] * T::constant(0.2)
+                    + T::constant(0.05) * (self.obs[0][2] - reference.track[0][2])
+                    + c43 * c67 + c44 * c72 + c78 + c56 * c58 + c57 * c59 + c139 * c140
+                    + c151 * c152 + T::constant(0.05) * c163 + c121 * c124 + c122 * c126
+                    + c259 * c260 + c272 * c273 + T::constant(0.05) * c285 + c237 * c240
+                    + c238 * c244 + c392 * c393 + c405 * c406 + T::constant(0.05) * c418
+                    + c372 * c375 + c373 * c379 + c526 * c527 + c539 * c540
+                    + T::constant(0.05) * c552 + c504 * c507 + c505 * c511 + c661 * c662
+                    + c674 * c675 + T::constant(0.05) * c687 + c639 * c642 + c640 * c646
+                    + c796 * c797 + c809 * c810 + T::constant(0.05) * c822 + c774 * c777
+                    + c775 * c781 + c931 * c932 + c944 * c945 + T::constant(0.05) * c957
+                    + c909 * c912 + c910 * c916 + c1066 * c1067 + c1079 * c1080
+                    + T::constant(0.05) * c1092 + c1044 * c1047 + c1045 * c1051
+                    + c1201 * c1202 + c1214 * c1215 + T::constant(0.05) * c1227
+                    + c1179 * c1182 + c1180 * c1186 + c1336 * c1337 + c1349 * c1350
+                    + T::constant(0.05) * c1362 + c1314 * c1317 + c1315 * c1321
+                    + c1471 * c1472 + c1484 * c1485 + T::constant(0.05) * c1497
+                    + c1449 * c1452 + c1450 * c1456 + c1606 * c1607 + c1619 * c1620
+                    + T::constant(0.05) * c1632 + c1584 * c1587 + c1585 * c1591
+                    + c1741 * c1742 + c1754 * c1755 + T::constant(0.05) * c1767
+                    + c1719 * c1722 + c1720 * c1726;
+                let c1800: T = c7 + moves[1][0] * T::constant(0.2) + c78 + c108 * c139
+                    + c109 * c151 + T::constant(0.1) * c163 + c121 * c123 + c122 * c125
+                    + c259 * c265 + c272 * c278 + T::constant(0.15000000000000002) * c285
+                    + c237 * c242 + c238 * c246 + c392 * c398 + c405 * c411
+                    + T::constant(0.2) * c418 + c372 * c377 + c373 * c381 + c526 * c532
+                    + c539 * c545 + T::constant(0.25) * c552 + c504 * c509 + c505 * c513
+                    + c661 * c667 + c674 * c680 + T::constant(0.3) * c687 + c639 * c644
+                    + c640 * c648 + c796 * c802 + c809 * c815 + T::constant(0.35) * c822
+                    + c774 * c779 + c775 * c783 + c931 * c937 + c944 * c950
+                    + T::constant(0.39999999999999997) * c957 + c909 * c914 + c910 * c918
+                    + c1066 * c1072 + c1079 * c1085
+                    + T::constant(0.44999999999999996) * c1092 + c1044 * c1049
+                    + c1045 * c1053 + c1201 * c1207 + c1214 * c1220
+                    + T::constant(0.49999999999999994) * c1227 + c1179 * c1184
+                    + c1180 * c1188 + c1336 * c1342 + c1349 * c1355
+                    + T::constant(0.5499999999999999) * c1362 + c1314 * c1319
+                    + c1315 * c1323 + c1471 * c1477 + c1484 * c1490
+                    + T::constant(0.6) * c1497 + c1449 * c1454 + c1450 * c1458
+                    + c1606 * c1612 + c1619 * c1625 + T::constant(0.65) * c1632
+                    + c1584 * c1589 + c1585 * c1593 + c1741 * c1747 + c1754 * c1760
+                    + T::constant(0.7000000000000001) * c1767 + c1719 * c1724
+                    + c1720 * c1728;
+                let c1827: T = c1719 + T::constant(20.0) * c1741;
+                let c1828: T = c1720 + T::constant(20.0) * c1754;
+                let c1838: T = T::constant(0.0025000000000000005)
                     + (T::constant(0.0025000000000000005)
                         + (T::constant(0.0025000000000000005)
                             + (T::constant(0.0025000000000000005)
@@ -1052,536 +1056,550 @@ for AsrReplannerKernels<T> {
                                                         + (T::constant(0.0025000000000000005)
                                                             + (T::constant(0.0025000000000000005)
                                                                 + (T::constant(0.0025000000000000005)
-                                                                    + (T::constant(0.2025) + c43 * c58 + c44 * c59)
-                                                                    + c58 * (self.pen0_h[1][0] * c58 + c54 * c59)
-                                                                    + c59 * (c54 * c58 + self.pen0_h[1][2] * c59)
-                                                                    + (c97 * (c56 + T::constant(20.0) * c67)
-                                                                        + c99 * (c57 + T::constant(20.0) * c72)) + c124 * c140
-                                                                    + c126 * c152) + c124 * c175 + c126 * c181
-                                                                + (c207 * c213 + c210 * c214) + c240 * c260 + c244 * c273)
-                                                            + c240 * c297 + c244 * c303 + (c330 * c345 + c338 * c346)
-                                                            + c375 * c393 + c379 * c406) + c375 * c429 + c379 * c435
-                                                        + (c462 * c477 + c470 * c478) + c507 * c527 + c511 * c540)
-                                                    + c507 * c564 + c511 * c570 + (c597 * c612 + c605 * c613)
-                                                    + c642 * c662 + c646 * c675) + c642 * c699 + c646 * c705
-                                                + (c732 * c747 + c740 * c748) + c777 * c797 + c781 * c810)
-                                            + c777 * c834 + c781 * c840 + (c867 * c882 + c875 * c883)
-                                            + c912 * c932 + c916 * c945) + c912 * c969 + c916 * c975
-                                        + (c1002 * c1017 + c1010 * c1018) + c1047 * c1067
-                                        + c1051 * c1080) + c1047 * c1104 + c1051 * c1110
-                                    + (c1137 * c1152 + c1145 * c1153) + c1182 * c1202
-                                    + c1186 * c1215) + c1182 * c1239 + c1186 * c1245
-                                + (c1272 * c1287 + c1280 * c1288) + c1317 * c1337
-                                + c1321 * c1350) + c1317 * c1374 + c1321 * c1380
-                            + (c1407 * c1422 + c1415 * c1423) + c1452 * c1472
-                            + c1456 * c1485) + c1452 * c1509 + c1456 * c1515
-                        + (c1542 * c1557 + c1550 * c1558) + c1587 * c1607
-                        + c1591 * c1620) + c1587 * c1644 + c1591 * c1650
-                    + (c1677 * c1692 + c1685 * c1693) + c1722 * c1742 + c1726 * c1755)
-                + c1722 * c1779 + c1726 * c1785
-                + ((c1677 + T::constant(0.0025000000000000005) * c1714) * c1827
-                    + (c1685 + T::constant(0.0025000000000000005) * c1715) * c1828);
-            let c1839: T = T::constant(0.010000000000000002)
-                + (T::constant(0.0025000000000000005) + c108 * c124 + c109 * c126
-                    + T::constant(0.005000000000000001) + c123 * c175 + c125 * c181
-                    + c220 + c240 * c265 + c244 * c278
-                    + T::constant(0.0075000000000000015) + c242 * c297 + c246 * c303
-                    + (c332 * c345 + c340 * c346) + c375 * c398 + c379 * c411)
-                + c377 * c429 + c381 * c435 + (c464 * c477 + c472 * c478) + c507 * c532
-                + c511 * c545 + T::constant(0.0125) + c509 * c564 + c513 * c570
-                + (c599 * c612 + c607 * c613) + c642 * c667 + c646 * c680
-                + T::constant(0.015) + c644 * c699 + c648 * c705
-                + (c734 * c747 + c742 * c748) + c777 * c802 + c781 * c815
-                + T::constant(0.017499999999999998) + c779 * c834 + c783 * c840
-                + (c869 * c882 + c877 * c883) + c912 * c937 + c916 * c950
-                + T::constant(0.02) + c914 * c969 + c918 * c975
-                + (c1004 * c1017 + c1012 * c1018) + c1047 * c1072 + c1051 * c1085
-                + T::constant(0.0225) + c1049 * c1104 + c1053 * c1110
-                + (c1139 * c1152 + c1147 * c1153) + c1182 * c1207 + c1186 * c1220
-                + T::constant(0.024999999999999998) + c1184 * c1239 + c1188 * c1245
-                + (c1274 * c1287 + c1282 * c1288) + c1317 * c1342 + c1321 * c1355
-                + T::constant(0.027499999999999997) + c1319 * c1374 + c1323 * c1380
-                + (c1409 * c1422 + c1417 * c1423) + c1452 * c1477 + c1456 * c1490
-                + T::constant(0.03) + c1454 * c1509 + c1458 * c1515
-                + (c1544 * c1557 + c1552 * c1558) + c1587 * c1612 + c1591 * c1625
-                + T::constant(0.0325) + c1589 * c1644 + c1593 * c1650
-                + (c1679 * c1692 + c1687 * c1693) + c1722 * c1747 + c1726 * c1760
-                + T::constant(0.035) + c1724 * c1779 + c1728 * c1785
-                + ((c1679 + T::constant(0.0325) * c1714) * c1827
-                    + (c1687 + T::constant(0.0325) * c1715) * c1828);
-            let c1840: T = T::constant(0.2025) + c108 * c123 + c109 * c125
-                + T::constant(0.010000000000000002) + c123 * (c118 * c123 + c119 * c125)
-                + c125 * (c119 * c123 + c120 * c125) + c220 + c242 * c265 + c246 * c278
-                + T::constant(0.022500000000000006) + c242 * (c234 * c242 + c235 * c246)
-                + c246 * (c235 * c242 + c236 * c246) + (c334 * c345 + c342 * c346)
-                + c377 * c398 + c381 * c411 + T::constant(0.04000000000000001)
-                + c377 * (c369 * c377 + c370 * c381) + c381 * (c370 * c377 + c371 * c381)
-                + (c466 * c477 + c474 * c478) + c509 * c532 + c513 * c545
-                + T::constant(0.0625) + c509 * (c501 * c509 + c502 * c513)
-                + c513 * (c502 * c509 + c503 * c513) + (c601 * c612 + c609 * c613)
-                + c644 * c667 + c648 * c680 + T::constant(0.09)
-                + c644 * (c636 * c644 + c637 * c648) + c648 * (c637 * c644 + c638 * c648)
-                + (c736 * c747 + c744 * c748) + c779 * c802 + c783 * c815
-                + T::constant(0.12249999999999998) + c779 * (c771 * c779 + c772 * c783)
-                + c783 * (c772 * c779 + c773 * c783) + (c871 * c882 + c879 * c883)
-                + c914 * c937 + c918 * c950 + T::constant(0.15999999999999998)
-                + c914 * (c906 * c914 + c907 * c918) + c918 * (c907 * c914 + c908 * c918)
-                + (c1006 * c1017 + c1014 * c1018) + c1049 * c1072 + c1053 * c1085
-                + T::constant(0.20249999999999996)
-                + c1049 * (c1041 * c1049 + c1042 * c1053)
-                + c1053 * (c1042 * c1049 + c1043 * c1053)
-                + (c1141 * c1152 + c1149 * c1153) + c1184 * c1207 + c1188 * c1220
-                + T::constant(0.24999999999999994)
-                + c1184 * (c1176 * c1184 + c1177 * c1188)
-                + c1188 * (c1177 * c1184 + c1178 * c1188)
-                + (c1276 * c1287 + c1284 * c1288) + c1319 * c1342 + c1323 * c1355
-                + T::constant(0.30249999999999994)
-                + c1319 * (c1311 * c1319 + c1312 * c1323)
-                + c1323 * (c1312 * c1319 + c1313 * c1323)
-                + (c1411 * c1422 + c1419 * c1423) + c1454 * c1477 + c1458 * c1490
-                + T::constant(0.36) + c1454 * (c1446 * c1454 + c1447 * c1458)
-                + c1458 * (c1447 * c1454 + c1448 * c1458)
-                + (c1546 * c1557 + c1554 * c1558) + c1589 * c1612 + c1593 * c1625
-                + T::constant(0.42250000000000004)
-                + c1589 * (c1581 * c1589 + c1582 * c1593)
-                + c1593 * (c1582 * c1589 + c1583 * c1593)
-                + (c1681 * c1692 + c1689 * c1693) + c1724 * c1747 + c1728 * c1760
-                + T::constant(0.4900000000000001)
-                + c1724 * (c1716 * c1724 + c1717 * c1728)
-                + c1728 * (c1717 * c1724 + c1718 * c1728)
-                + ((c1681 + T::constant(0.42250000000000004) * c1714) * c1827
-                    + (c1689 + T::constant(0.42250000000000004) * c1715) * c1828);
-            qp.h[0][0] = c1838;
-            qp.h[1][0] = c1839;
-            qp.h[0][1] = c1839;
-            qp.h[1][1] = c1840;
-            qp.g[0] = c1792;
-            qp.g[1] = c1800;
-        }
-    }
-    #[inline(always)]
-    fn bounds(
-        &self,
-        qp: &mut ::mpc_runtime::qp::QpProblem<T, 2usize, 0usize>,
-        reference: &AsrReplannerReference<T>,
-        params: &AsrReplannerParams<T>,
-    ) {
-        let p = params.scalars();
-        let uprev = reference.previous_input.to_array();
-        let lo: [T; 1usize] = [T::constant(-0.5)];
-        let hi: [T; 1usize] = [T::constant(0.5)];
-        for j in 0..2usize {
-            for i in 0..1usize {
-                qp.lb[j * 1usize + i] = lo[i];
-                qp.ub[j * 1usize + i] = hi[i];
+                                                                    + (T::constant(0.0025000000000000005)
+                                                                        + (T::constant(0.2025) + c43 * c58 + c44 * c59)
+                                                                        + c58 * (self.pen0_h[1][0] * c58 + c54 * c59)
+                                                                        + c59 * (c54 * c58 + self.pen0_h[1][2] * c59)
+                                                                        + (c97 * (c56 + T::constant(20.0) * c67)
+                                                                            + c99 * (c57 + T::constant(20.0) * c72)) + c124 * c140
+                                                                        + c126 * c152) + c124 * c175 + c126 * c181
+                                                                    + (c207 * c213 + c210 * c214) + c240 * c260 + c244 * c273)
+                                                                + c240 * c297 + c244 * c303 + (c330 * c345 + c338 * c346)
+                                                                + c375 * c393 + c379 * c406) + c375 * c429 + c379 * c435
+                                                            + (c462 * c477 + c470 * c478) + c507 * c527 + c511 * c540)
+                                                        + c507 * c564 + c511 * c570 + (c597 * c612 + c605 * c613)
+                                                        + c642 * c662 + c646 * c675) + c642 * c699 + c646 * c705
+                                                    + (c732 * c747 + c740 * c748) + c777 * c797 + c781 * c810)
+                                                + c777 * c834 + c781 * c840 + (c867 * c882 + c875 * c883)
+                                                + c912 * c932 + c916 * c945) + c912 * c969 + c916 * c975
+                                            + (c1002 * c1017 + c1010 * c1018) + c1047 * c1067
+                                            + c1051 * c1080) + c1047 * c1104 + c1051 * c1110
+                                        + (c1137 * c1152 + c1145 * c1153) + c1182 * c1202
+                                        + c1186 * c1215) + c1182 * c1239 + c1186 * c1245
+                                    + (c1272 * c1287 + c1280 * c1288) + c1317 * c1337
+                                    + c1321 * c1350) + c1317 * c1374 + c1321 * c1380
+                                + (c1407 * c1422 + c1415 * c1423) + c1452 * c1472
+                                + c1456 * c1485) + c1452 * c1509 + c1456 * c1515
+                            + (c1542 * c1557 + c1550 * c1558) + c1587 * c1607
+                            + c1591 * c1620) + c1587 * c1644 + c1591 * c1650
+                        + (c1677 * c1692 + c1685 * c1693) + c1722 * c1742
+                        + c1726 * c1755) + c1722 * c1779 + c1726 * c1785
+                    + ((c1677 + T::constant(0.0025000000000000005) * c1714) * c1827
+                        + (c1685 + T::constant(0.0025000000000000005) * c1715) * c1828);
+                let c1839: T = T::constant(0.010000000000000002)
+                    + (T::constant(0.0025000000000000005) + c108 * c124 + c109 * c126
+                        + T::constant(0.005000000000000001) + c123 * c175 + c125 * c181
+                        + c220 + c240 * c265 + c244 * c278
+                        + T::constant(0.0075000000000000015) + c242 * c297 + c246 * c303
+                        + (c332 * c345 + c340 * c346) + c375 * c398 + c379 * c411)
+                    + c377 * c429 + c381 * c435 + (c464 * c477 + c472 * c478)
+                    + c507 * c532 + c511 * c545 + T::constant(0.0125) + c509 * c564
+                    + c513 * c570 + (c599 * c612 + c607 * c613) + c642 * c667
+                    + c646 * c680 + T::constant(0.015) + c644 * c699 + c648 * c705
+                    + (c734 * c747 + c742 * c748) + c777 * c802 + c781 * c815
+                    + T::constant(0.017499999999999998) + c779 * c834 + c783 * c840
+                    + (c869 * c882 + c877 * c883) + c912 * c937 + c916 * c950
+                    + T::constant(0.02) + c914 * c969 + c918 * c975
+                    + (c1004 * c1017 + c1012 * c1018) + c1047 * c1072 + c1051 * c1085
+                    + T::constant(0.0225) + c1049 * c1104 + c1053 * c1110
+                    + (c1139 * c1152 + c1147 * c1153) + c1182 * c1207 + c1186 * c1220
+                    + T::constant(0.024999999999999998) + c1184 * c1239 + c1188 * c1245
+                    + (c1274 * c1287 + c1282 * c1288) + c1317 * c1342 + c1321 * c1355
+                    + T::constant(0.027499999999999997) + c1319 * c1374 + c1323 * c1380
+                    + (c1409 * c1422 + c1417 * c1423) + c1452 * c1477 + c1456 * c1490
+                    + T::constant(0.03) + c1454 * c1509 + c1458 * c1515
+                    + (c1544 * c1557 + c1552 * c1558) + c1587 * c1612 + c1591 * c1625
+                    + T::constant(0.0325) + c1589 * c1644 + c1593 * c1650
+                    + (c1679 * c1692 + c1687 * c1693) + c1722 * c1747 + c1726 * c1760
+                    + T::constant(0.035) + c1724 * c1779 + c1728 * c1785
+                    + ((c1679 + T::constant(0.0325) * c1714) * c1827
+                        + (c1687 + T::constant(0.0325) * c1715) * c1828);
+                let c1840: T = T::constant(0.2025) + c108 * c123 + c109 * c125
+                    + T::constant(0.010000000000000002)
+                    + c123 * (c118 * c123 + c119 * c125)
+                    + c125 * (c119 * c123 + c120 * c125) + c220 + c242 * c265
+                    + c246 * c278 + T::constant(0.022500000000000006)
+                    + c242 * (c234 * c242 + c235 * c246)
+                    + c246 * (c235 * c242 + c236 * c246) + (c334 * c345 + c342 * c346)
+                    + c377 * c398 + c381 * c411 + T::constant(0.04000000000000001)
+                    + c377 * (c369 * c377 + c370 * c381)
+                    + c381 * (c370 * c377 + c371 * c381) + (c466 * c477 + c474 * c478)
+                    + c509 * c532 + c513 * c545 + T::constant(0.0625)
+                    + c509 * (c501 * c509 + c502 * c513)
+                    + c513 * (c502 * c509 + c503 * c513) + (c601 * c612 + c609 * c613)
+                    + c644 * c667 + c648 * c680 + T::constant(0.09)
+                    + c644 * (c636 * c644 + c637 * c648)
+                    + c648 * (c637 * c644 + c638 * c648) + (c736 * c747 + c744 * c748)
+                    + c779 * c802 + c783 * c815 + T::constant(0.12249999999999998)
+                    + c779 * (c771 * c779 + c772 * c783)
+                    + c783 * (c772 * c779 + c773 * c783) + (c871 * c882 + c879 * c883)
+                    + c914 * c937 + c918 * c950 + T::constant(0.15999999999999998)
+                    + c914 * (c906 * c914 + c907 * c918)
+                    + c918 * (c907 * c914 + c908 * c918)
+                    + (c1006 * c1017 + c1014 * c1018) + c1049 * c1072 + c1053 * c1085
+                    + T::constant(0.20249999999999996)
+                    + c1049 * (c1041 * c1049 + c1042 * c1053)
+                    + c1053 * (c1042 * c1049 + c1043 * c1053)
+                    + (c1141 * c1152 + c1149 * c1153) + c1184 * c1207 + c1188 * c1220
+                    + T::constant(0.24999999999999994)
+                    + c1184 * (c1176 * c1184 + c1177 * c1188)
+                    + c1188 * (c1177 * c1184 + c1178 * c1188)
+                    + (c1276 * c1287 + c1284 * c1288) + c1319 * c1342 + c1323 * c1355
+                    + T::constant(0.30249999999999994)
+                    + c1319 * (c1311 * c1319 + c1312 * c1323)
+                    + c1323 * (c1312 * c1319 + c1313 * c1323)
+                    + (c1411 * c1422 + c1419 * c1423) + c1454 * c1477 + c1458 * c1490
+                    + T::constant(0.36) + c1454 * (c1446 * c1454 + c1447 * c1458)
+                    + c1458 * (c1447 * c1454 + c1448 * c1458)
+                    + (c1546 * c1557 + c1554 * c1558) + c1589 * c1612 + c1593 * c1625
+                    + T::constant(0.42250000000000004)
+                    + c1589 * (c1581 * c1589 + c1582 * c1593)
+                    + c1593 * (c1582 * c1589 + c1583 * c1593)
+                    + (c1681 * c1692 + c1689 * c1693) + c1724 * c1747 + c1728 * c1760
+                    + T::constant(0.4900000000000001)
+                    + c1724 * (c1716 * c1724 + c1717 * c1728)
+                    + c1728 * (c1717 * c1724 + c1718 * c1728)
+                    + ((c1681 + T::constant(0.42250000000000004) * c1714) * c1827
+                        + (c1689 + T::constant(0.42250000000000004) * c1715) * c1828);
+                qp.h[0][0] = c1838;
+                qp.h[1][0] = c1839;
+                qp.h[0][1] = c1839;
+                qp.h[1][1] = c1840;
+                qp.g[0] = c1792;
+                qp.g[1] = c1800;
             }
         }
-    }
-    fn increment_limits(params: &AsrReplannerParams<T>) -> [(T, T); 1usize] {
-        let p = params.scalars();
-        let (lo, hi): ([T; 1usize], [T; 1usize]) = (
-            [-<T as ::mpc_runtime::Real>::INFINITY],
-            [<T as ::mpc_runtime::Real>::INFINITY],
-        );
-        ::core::array::from_fn(|i| (lo[i], hi[i]))
-    }
-    fn value_and_gradient(
-        &mut self,
-        moves: &[[T; 1usize]; 2usize],
-        state: &AsrReplannerState<T>,
-        reference: &AsrReplannerReference<T>,
-        params: &AsrReplannerParams<T>,
-    ) -> Result<(T, [[T; 1usize]; 2usize]), ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
-        };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..15usize {
-            let (next, jac) = AsrReplanner::linearize(
-                &self.xbar[k],
-                &moves[k.min(1usize)],
-                &p,
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 2usize, 0usize>,
+            reference: &AsrReplannerReference<T>,
+            params: &AsrReplannerParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 1usize] = [T::constant(-0.5)];
+            let hi: [T; 1usize] = [T::constant(0.5)];
+            for j in 0..2usize {
+                for i in 0..1usize {
+                    qp.lb[j * 1usize + i] = lo[i];
+                    qp.ub[j * 1usize + i] = hi[i];
+                }
+            }
+        }
+        fn increment_limits(params: &AsrReplannerParams<T>) -> [(T, T); 1usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 1usize], [T; 1usize]) = (
+                [-<T as ::mpc_runtime::Real>::INFINITY],
+                [<T as ::mpc_runtime::Real>::INFINITY],
             );
-            self.jac[k] = jac;
-            let (obs, obs_jac) = AsrReplanner::observe(&next, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(10.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(10.0) * e * e;
-            let e = obs[2usize] - reference.track[k][2usize];
-            cost += T::constant(0.5) * e * e;
-            finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
-                & finite(&obs_jac);
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
-            for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
-                let (value, grad) = AsrReplanner::penalty0_gradient(&next, &p, &e);
-                cost += value;
-                for i in 0..2usize {
-                    g[i] += grad[i];
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
+        }
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 1usize]; 2usize],
+            state: &AsrReplannerState<T>,
+            reference: &AsrReplannerReference<T>,
+            params: &AsrReplannerParams<T>,
+        ) -> Result<(T, [[T; 1usize]; 2usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..15usize {
+                let (next, jac) = AsrReplanner::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(1usize)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = AsrReplanner::observe(&next, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[2usize] - reference.track[k][2usize];
+                cost += T::constant(0.5) * e * e;
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+                for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
+                    let (value, grad) = AsrReplanner::penalty0_gradient(&next, &p, &e);
+                    cost += value;
+                    for i in 0..2usize {
+                        g[i] += grad[i];
+                    }
+                }
+                finite_model = finite_model & finite(&g);
+                self.pen0_g[k] = g;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            for k in (0..15usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+                dy[0usize]
+                    += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += T::constant(20.0) * (obs[1usize] - reference.track[k][1usize]);
+                dy[2usize]
+                    += T::constant(1.0) * (obs[2usize] - reference.track[k][2usize]);
+                let c: [[T; 3usize]; 3usize] = [
+                    [T::constant(1.0), T::constant(0.0), T::constant(0.0)],
+                    [T::constant(0.0), T::constant(1.0), T::constant(0.0)],
+                    [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
+                ];
+                for o in 0..3usize {
+                    for i in 0..3usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                for (i, s) in [0usize, 1usize].iter().enumerate() {
+                    lambda[*s] += self.pen0_g[k][i];
+                }
+                let b: [[T; 1usize]; 3usize] = [
+                    [T::constant(0.0)],
+                    [T::constant(0.0)],
+                    [T::constant(0.05)],
+                ];
+                let m = k.min(1usize);
+                for i in 0..1usize {
+                    for r in 0..3usize {
+                        grad[m * 1usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 3usize]; 3usize] = [
+                    [T::constant(1.0), T::constant(0.0), self.jac[k][0usize]],
+                    [T::constant(0.0), T::constant(1.0), self.jac[k][1usize]],
+                    [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..3usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..2usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 1usize + 0usize]
+                    += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 1usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
                 }
             }
-            finite_model = finite_model & finite(&g);
-            self.pen0_g[k] = g;
-            self.xbar[k + 1] = next;
+            for j in 0..2usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok((
+                cost,
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    grad[j * 1usize + i]
+                })),
+            ))
         }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
-        let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
-        for k in (0..15usize).rev() {
-            let obs = &self.obs[k];
-            let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
-            dy[0usize] += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
-            dy[1usize] += T::constant(20.0) * (obs[1usize] - reference.track[k][1usize]);
-            dy[2usize] += T::constant(1.0) * (obs[2usize] - reference.track[k][2usize]);
-            let c: [[T; 3usize]; 3usize] = [
-                [T::constant(1.0), T::constant(0.0), T::constant(0.0)],
-                [T::constant(0.0), T::constant(1.0), T::constant(0.0)],
-                [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
-            ];
-            for o in 0..3usize {
-                for i in 0..3usize {
-                    lambda[i] += dy[o] * c[o][i];
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 1usize]; 2usize],
+            state: &AsrReplannerState<T>,
+            reference: &AsrReplannerReference<T>,
+            params: &AsrReplannerParams<T>,
+        ) -> (T, [[T; 3usize]; 15usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
+            for k in 0..15usize {
+                x = AsrReplanner::step(&x, &moves[k.min(1usize)], &p);
+                states[k] = x;
+                let obs = AsrReplanner::observed(&x, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[2usize] - reference.track[k][2usize];
+                cost += T::constant(0.5) * e * e;
+                for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
+                    cost += AsrReplanner::penalty0_value(&x, &p, &e);
                 }
             }
-            for (i, s) in [0usize, 1usize].iter().enumerate() {
-                lambda[*s] += self.pen0_g[k][i];
+            for j in 0..2usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
             }
-            let b: [[T; 1usize]; 3usize] = [
-                [T::constant(0.0)],
-                [T::constant(0.0)],
-                [T::constant(0.05)],
-            ];
-            let m = k.min(1usize);
-            for i in 0..1usize {
-                for r in 0..3usize {
-                    grad[m * 1usize + i] += b[r][i] * lambda[r];
+            (cost, states)
+        }
+        fn gauss_newton(&mut self) {
+            for k in 0..15usize {
+                for i in 2usize..4usize {
+                    self.jac[k][i] = <T as ::mpc_runtime::Real>::ZERO;
                 }
-            }
-            let a: [[T; 3usize]; 3usize] = [
-                [T::constant(1.0), T::constant(0.0), self.jac[k][0usize]],
-                [T::constant(0.0), T::constant(1.0), self.jac[k][1usize]],
-                [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
-            ];
-            lambda = ::core::array::from_fn(|i| {
-                let mut s = <T as ::mpc_runtime::Real>::ZERO;
-                for r in 0..3usize {
-                    s += a[r][i] * lambda[r];
-                }
-                s
-            });
-        }
-        for j in 0..2usize {
-            let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            grad[j * 1usize + 0usize]
-                += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
-                    + T::constant(0.0) * (moves[j][0usize] - previous);
-            if j > 0 {
-                grad[(j - 1) * 1usize + 0usize]
-                    -= T::constant(0.0) * (moves[j][0usize] - previous);
+                self.pen0_h[k] = ::mpc_runtime::__private::clip_psd::<
+                    T,
+                    2usize,
+                    3usize,
+                >(&self.pen0_h[k]);
             }
         }
-        for j in 0..2usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
+        fn states(&self) -> [[T; 3usize]; 15usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
         }
-        if !finite(&grad) {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        Ok((
-            cost,
-            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 1usize + i])),
-        ))
     }
-    #[inline(always)]
-    fn predict(
-        moves: &[[T; 1usize]; 2usize],
-        state: &AsrReplannerState<T>,
-        reference: &AsrReplannerReference<T>,
-        params: &AsrReplannerParams<T>,
-    ) -> (T, [[T; 3usize]; 15usize]) {
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut x = state.to_array();
-        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
-        for k in 0..15usize {
-            x = AsrReplanner::step(&x, &moves[k.min(1usize)], &p);
-            states[k] = x;
-            let obs = AsrReplanner::observed(&x, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(10.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(10.0) * e * e;
-            let e = obs[2usize] - reference.track[k][2usize];
-            cost += T::constant(0.5) * e * e;
-            for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
-                cost += AsrReplanner::penalty0_value(&x, &p, &e);
-            }
+    impl AsrReplanner {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
         }
-        for j in 0..2usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
-        }
-        (cost, states)
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 2686usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 1561usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 597usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = true;
     }
-    fn gauss_newton(&mut self) {
-        for k in 0..15usize {
-            for i in 2usize..4usize {
-                self.jac[k][i] = <T as ::mpc_runtime::Real>::ZERO;
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for AsrReplanner<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private::Solver::new(
+                    AsrReplannerKernels::default(),
+                ),
             }
-            self.pen0_h[k] = ::mpc_runtime::__private::clip_psd::<
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [AsrReplannerInput<T>; 2usize] {
+            self.solver.moves().map(AsrReplannerInput::from_array)
+        }
+        ///The moves the next solve starts from: the last answer's moves as they were, or exactly what [`Self::set_moves`] set since.
+        pub fn start_moves(&self) -> [AsrReplannerInput<T>; 2usize] {
+            self.solver.start_moves().map(AsrReplannerInput::from_array)
+        }
+        ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+        pub fn set_moves(&mut self, moves: &[AsrReplannerInput<T>; 2usize]) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 2usize, 0usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &AsrReplannerState<T>,
+            moves: &[[T; 1usize]; 2usize],
+            reference: &AsrReplannerReference<T>,
+            params: &AsrReplannerParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 2usize, 0usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &AsrReplannerState<T>,
+            moves: &[[T; 1usize]; 2usize],
+            reference: &AsrReplannerReference<T>,
+            params: &AsrReplannerParams<T>,
+        ) -> T {
+            <AsrReplannerKernels<
                 T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                1usize,
                 2usize,
-                3usize,
-            >(&self.pen0_h[k]);
+                2usize,
+                0usize,
+            >>::predict(moves, state, reference, params)
+                .0
         }
-    }
-    fn states(&self) -> [[T; 3usize]; 15usize] {
-        ::core::array::from_fn(|k| self.xbar[k + 1])
-    }
-}
-impl AsrReplanner {
-    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-    pub fn new() -> Self {
-        Self::default()
-    }
-    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing), counted in the macro (a penalty over an array for
-    /// one entry).
-    pub const GENERATED_OPERATIONS: usize = 2686usize;
-    /// Arithmetic operations of one adjoint gradient with the objective (the
-    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
-    pub const GRADIENT_OPERATIONS: usize = 1561usize;
-    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
-    pub const OBJECTIVE_OPERATIONS: usize = 597usize;
-    /// Whether the condensing code is unrolled over the stages (else a loop).
-    pub const UNROLLED: bool = true;
-}
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for AsrReplanner<T> {
-    fn default() -> Self {
-        Self {
-            solver: ::mpc_runtime::__private::Solver::new(AsrReplannerKernels::default()),
-        }
-    }
-}
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
-    /// Forgets the previous solution: the next solve starts cold, from zero moves.
-    pub fn reset(&mut self) {
-        self.solver.reset();
-    }
-    /// The moves of the last successful solve.
-    pub fn moves(&self) -> [AsrReplannerInput<T>; 2usize] {
-        self.solver.moves().map(AsrReplannerInput::from_array)
-    }
-    ///The moves the next solve starts from: the last answer's moves as they were, or exactly what [`Self::set_moves`] set since.
-    pub fn start_moves(&self) -> [AsrReplannerInput<T>; 2usize] {
-        self.solver.start_moves().map(AsrReplannerInput::from_array)
-    }
-    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
-    pub fn set_moves(&mut self, moves: &[AsrReplannerInput<T>; 2usize]) {
-        self.solver.set_start(moves.map(|m| m.to_array()));
-    }
-    /// The QP of the last linearisation (the tests compare it with the witness's); after
-    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
-    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 2usize, 0usize> {
-        self.solver.qp()
-    }
-    /// The QP a solve would build at `moves`: the model linearised and condensed along
-    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
-    /// at the iterate before its answer when it stopped on the gradient alone).
-    /// Changes the linearisation, not the moves or the warm start.
-    pub fn qp_at(
-        &mut self,
-        state: &AsrReplannerState<T>,
-        moves: &[[T; 1usize]; 2usize],
-        reference: &AsrReplannerReference<T>,
-        params: &AsrReplannerParams<T>,
-    ) -> Result<
-        &::mpc_runtime::qp::QpProblem<T, 2usize, 0usize>,
-        ::mpc_runtime::mpc::SolveError,
-    > {
-        self.solver.qp_at(moves, state, reference, params)
-    }
-    /// The objective of `moves` from `state`: the cost of the declared problem with
-    /// the model simulated, the soft bounds' slacks at their smallest (the
-    /// violations), and the penalties summed over their arrays' entries.
-    pub fn objective(
-        state: &AsrReplannerState<T>,
-        moves: &[[T; 1usize]; 2usize],
-        reference: &AsrReplannerReference<T>,
-        params: &AsrReplannerParams<T>,
-    ) -> T {
-        <AsrReplannerKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            1usize,
-            2usize,
-            2usize,
-            0usize,
-        >>::predict(moves, state, reference, params)
-            .0
-    }
-    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
-    /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack), by the adjoint: one pass simulating `moves` with
-    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
-    /// gradient back. Overwrites the controller's linearisation (not its moves).
-    pub fn objective_gradient(
-        &mut self,
-        state: &AsrReplannerState<T>,
-        moves: &[[T; 1usize]; 2usize],
-        reference: &AsrReplannerReference<T>,
-        params: &AsrReplannerParams<T>,
-    ) -> Result<[T; 2usize], ::mpc_runtime::mpc::SolveError> {
-        <AsrReplannerKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            1usize,
-            2usize,
-            2usize,
-            0usize,
-        >>::check(state, reference, params)?;
-        let (_, grad) = <AsrReplannerKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            1usize,
-            2usize,
-            2usize,
-            0usize,
-        >>::value_and_gradient(
-            &mut self.solver.kernels,
-            moves,
-            state,
-            reference,
-            params,
-        )?;
-        let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
-        flat.copy_from_slice(grad.as_flattened());
-        Ok(flat)
-    }
-    ///Solves one step: runs up to 50 SQP iterations from the previous moves as they were: each linearises along the current moves (the exact Hessian of the objective in the moves, the model's curvature carried by second-order sensitivities, its eigenvalues floored so the QP stays convex), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    pub fn solve(
-        &mut self,
-        state: &AsrReplannerState<T>,
-        reference: &AsrReplannerReference<T>,
-        params: &AsrReplannerParams<T>,
-    ) -> Result<AsrReplannerStep<T>, ::mpc_runtime::mpc::SolveError> {
-        self.solver
-            .solve_sqp(
-                &::mpc_runtime::__private::SqpSettings {
-                    max_iter: 50usize,
-                    tol: 0.00000001f64,
-                    warm_start: ::mpc_runtime::mpc::WarmStart::Previous,
-                },
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &AsrReplannerState<T>,
+            moves: &[[T; 1usize]; 2usize],
+            reference: &AsrReplannerReference<T>,
+            params: &AsrReplannerParams<T>,
+        ) -> Result<[T; 2usize], ::mpc_runtime::mpc::SolveError> {
+            <AsrReplannerKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                1usize,
+                2usize,
+                2usize,
+                0usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <AsrReplannerKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                1usize,
+                2usize,
+                2usize,
+                0usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
                 state,
                 reference,
                 params,
-            )
-            .map(::mpc_runtime::__private::step)
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        ///Solves one step: runs up to 50 SQP iterations from the previous moves as they were: each linearises along the current moves (the exact Hessian of the objective in the moves, the model's curvature carried by second-order sensitivities, its eigenvalues floored so the QP stays convex), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &AsrReplannerState<T>,
+            reference: &AsrReplannerReference<T>,
+            params: &AsrReplannerParams<T>,
+        ) -> Result<AsrReplannerStep<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_sqp(
+                    &::mpc_runtime::__private::SqpSettings {
+                        max_iter: 50usize,
+                        tol: 0.00000001f64,
+                        warm_start: ::mpc_runtime::mpc::WarmStart::Previous,
+                    },
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private::step)
+        }
     }
-}
-#[allow(clippy::identity_op)]
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ::mpc_runtime::mpc::Controller<T>
-for AsrReplanner<T> {
-    fn solve_flat(
-        &mut self,
-        a: &::mpc_runtime::mpc::Arguments<'_, T>,
-        decision: &mut [T],
-    ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
-        let lengths = [
-            (a.state.len(), 3usize),
-            (a.track.len(), 45usize),
-            (a.input_reference.len(), 1usize),
-            (a.previous_input.len(), 1usize),
-            (a.params.len(), 4usize),
-            (decision.len(), 2usize),
-        ];
-        if lengths.iter().any(|(got, want)| got != want) {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        let reference = AsrReplannerReference {
-            track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
-                a.track[k * 3usize + c]
-            })),
-            input: AsrReplannerInput::from_array(
-                ::core::array::from_fn(|i| a.input_reference[i]),
-            ),
-            previous_input: AsrReplannerInput::from_array(
-                ::core::array::from_fn(|i| a.previous_input[i]),
-            ),
-        };
-        let state = AsrReplannerState::from_array(
-            ::core::array::from_fn(|i| a.state[i]),
-        );
-        let mut params = AsrReplannerParams::from_scalars(
-            ::core::array::from_fn(|i| a.params[i]),
-        );
-        if a.arrays.len() != 1usize {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        if !a.arrays[0usize].len().is_multiple_of(3usize) {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        params.obstacles.clear();
-        for e in a.arrays[0usize].chunks_exact(3usize) {
-            let entry = AsrReplannerObstaclesEntry::from_array(
-                ::core::array::from_fn(|i| e[i]),
-            );
-            if params.obstacles.push(entry).is_err() {
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for AsrReplanner<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 3usize),
+                (a.track.len(), 45usize),
+                (a.input_reference.len(), 1usize),
+                (a.previous_input.len(), 1usize),
+                (a.params.len(), 4usize),
+                (decision.len(), 2usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
                 return Err(::mpc_runtime::mpc::SolveError::Dimensions);
             }
-        }
-        let step = self.solve(&state, &reference, &params)?;
-        for (j, m) in step.moves.iter().enumerate() {
-            for (i, v) in m.to_array().iter().enumerate() {
-                decision[j * 1usize + i] = *v;
-            }
-        }
-        for (s, v) in step.slacks.iter().enumerate() {
-            decision[2usize + s] = *v;
-        }
-        Ok(::mpc_runtime::mpc::Outcome {
-            status: step.status,
-            iterations: step.iterations,
-            qp_iterations: step.qp_iterations,
-            kkt_residual: step.kkt_residual,
-            objective: step.objective,
-            step_length: step.step_length,
-        })
-    }
-    fn set_moves_flat(
-        &mut self,
-        moves: &[T],
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
-        if moves.len() != 2usize {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        self.solver
-            .set_start(
-                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
-                    moves[j * 1usize + i]
+            let reference = AsrReplannerReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 3usize + c]
                 })),
+                input: AsrReplannerInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: AsrReplannerInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = AsrReplannerState::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
             );
-        Ok(())
+            let mut params = AsrReplannerParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if a.arrays.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            if !a.arrays[0usize].len().is_multiple_of(3usize) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            params.obstacles.clear();
+            for e in a.arrays[0usize].chunks_exact(3usize) {
+                let entry = AsrReplannerObstaclesEntry::from_array(
+                    ::core::array::from_fn(|i| e[i]),
+                );
+                if params.obstacles.push(entry).is_err() {
+                    return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+                }
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 1usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[2usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 1usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn reset(&mut self) {
+            AsrReplanner::reset(self)
+        }
     }
-    fn reset(&mut self) {
-        AsrReplanner::reset(self)
-    }
-}
+};

@@ -21,100 +21,28 @@ pub struct Bicycle<T = f64> {
 ///The states of [`Bicycle`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct BicycleState<S = f64> {
-    #[allow(missing_docs)]
+    ///State `x`.
     pub x: S,
-    #[allow(missing_docs)]
+    ///State `y`.
     pub y: S,
-    #[allow(missing_docs)]
+    ///State `psi`.
     pub psi: S,
-    #[allow(missing_docs)]
+    ///State `v`.
     pub v: S,
-}
-impl<S: Copy> BicycleState<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 4usize] {
-        [self.x, self.y, self.psi, self.v]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 4usize]) -> Self {
-        Self {
-            x: values[0usize],
-            y: values[1usize],
-            psi: values[2usize],
-            v: values[3usize],
-        }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 4usize> for BicycleState<S> {
-    fn to_array(&self) -> [S; 4usize] {
-        BicycleState::to_array(self)
-    }
-    fn from_array(values: [S; 4usize]) -> Self {
-        BicycleState::from_array(values)
-    }
 }
 ///The inputs of [`Bicycle`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct BicycleInput<S = f64> {
-    #[allow(missing_docs)]
+    ///Input `a`.
     pub a: S,
-    #[allow(missing_docs)]
+    ///Input `delta`.
     pub delta: S,
-}
-impl<S: Copy> BicycleInput<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 2usize] {
-        [self.a, self.delta]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 2usize]) -> Self {
-        Self {
-            a: values[0usize],
-            delta: values[1usize],
-        }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for BicycleInput<S> {
-    fn to_array(&self) -> [S; 2usize] {
-        BicycleInput::to_array(self)
-    }
-    fn from_array(values: [S; 2usize]) -> Self {
-        BicycleInput::from_array(values)
-    }
 }
 ///The run-time parameters of [`Bicycle`], given at each solve.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BicycleParams<S = f64> {
     #[doc(hidden)]
     pub _scalar: ::core::marker::PhantomData<S>,
-}
-impl<S: Copy + Default> Default for BicycleParams<S> {
-    fn default() -> Self {
-        Self {
-            _scalar: ::core::marker::PhantomData,
-        }
-    }
-}
-impl<S: Copy> BicycleParams<S> {
-    /// The scalar parameters in declaration order.
-    pub fn scalars(&self) -> [S; 0usize] {
-        []
-    }
-}
-impl<S: Copy + Default> BicycleParams<S> {
-    /// Parameters with these scalars (in declaration order) and empty arrays.
-    #[allow(unused_variables)]
-    pub fn from_scalars(values: [S; 0usize]) -> Self {
-        Self { ..Default::default() }
-    }
-}
-impl<S: ::mpc_runtime::Real> BicycleParams<S> {
-    /// Whether every scalar and every entry in use is finite.
-    pub fn is_finite(&self) -> bool {
-        self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
-    }
 }
 ///What [`Bicycle`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..15`), over the columns `[x, y, psi, v]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -126,24 +54,6 @@ pub struct BicycleReference<S = f64> {
     /// The input applied before this step: the increments' starting point.
     pub previous_input: BicycleInput<S>,
 }
-impl<S: Copy + Default> Default for BicycleReference<S> {
-    fn default() -> Self {
-        Self {
-            track: [[S::default(); 4usize]; 15usize],
-            input: Default::default(),
-            previous_input: Default::default(),
-        }
-    }
-}
-impl<S: Copy + Default> BicycleReference<S> {
-    /// The same reference row at every stage.
-    pub fn constant(row: [S; 4usize]) -> Self {
-        Self {
-            track: [row; 15usize],
-            ..Default::default()
-        }
-    }
-}
 ///The answer of [`Bicycle::solve`].
 pub type BicycleStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
@@ -152,405 +62,6 @@ pub type BicycleStep<T = f64> = ::mpc_runtime::mpc::Step<
     3usize,
     0usize,
 >;
-impl Bicycle {
-    /// Number of states.
-    pub const STATES: usize = 4usize;
-    /// Number of inputs.
-    pub const INPUTS: usize = 2usize;
-    /// Number of scalar run-time parameters.
-    pub const PARAMS: usize = 0usize;
-    /// Prediction horizon `Np`.
-    pub const HORIZON: usize = 15usize;
-    /// Control moves `Nc` (the last one held to `Np`).
-    pub const MOVES: usize = 3usize;
-    /// Columns of the reference window.
-    pub const REFERENCE: usize = 4usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 0usize;
-    /// Slack variables (one per soft bound, side and stage).
-    pub const SLACKS: usize = 0usize;
-    /// Variables of the condensed QP: the moves, then the slacks.
-    pub const QP_VARIABLES: usize = 6usize;
-    /// General rows of the condensed QP: the soft rows, then the increment rows.
-    pub const QP_ROWS: usize = 2usize;
-    ///The declared continuous dynamics: `x' = f(x, u, p)`.
-    #[allow(unused_variables, clippy::all)]
-    pub fn dynamics<S: ::mpc_runtime::Scalar>(
-        x: &[S; 4usize],
-        u: &[S; 2usize],
-        p: &[S; 0usize],
-    ) -> [S; 4usize] {
-        let t2: S = x[2];
-        let t3: S = x[3];
-        let t4: S = u[0];
-        let t7: S = t3 * ::mpc_runtime::Scalar::cos(t2);
-        let t9: S = t3 * ::mpc_runtime::Scalar::sin(t2);
-        let t14: S = t3 * ::mpc_runtime::Scalar::tan(u[1]) * S::constant(2.0);
-        [t7, t9, t14, t4]
-    }
-    /// The discrete model over one sample: the declared dynamics, discretised.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn step<S: ::mpc_runtime::Scalar>(
-        x: &[S; 4usize],
-        u: &[S; 2usize],
-        p: &[S; 0usize],
-    ) -> [S; 4usize] {
-        let t2: S = x[2];
-        let t3: S = x[3];
-        let t4: S = u[0];
-        let t10: S = ::mpc_runtime::Scalar::tan(u[1]);
-        let t11: S = t3 * t10;
-        let t22: S = t2 + t11 * S::constant(0.05);
-        let t23: S = t4 * S::constant(0.025);
-        let t24: S = t3 + t23;
-        let t29: S = t10 * t24;
-        let t30: S = S::constant(2.0) * t29;
-        let t36: S = t2 + S::constant(0.05) * t29;
-        let t47: S = t2 + t29 * S::constant(0.1);
-        let t48: S = t4 * S::constant(0.05);
-        let t49: S = t3 + t48;
-        let t74: S = t2
-            + S::constant(0.008333333333333333)
-                * (S::constant(2.0) * (t10 * t49)
-                    + (t11 * S::constant(2.0) + S::constant(2.0) * (t30 + t30)));
-        let t79: S = S::constant(0.008333333333333333)
-            * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
-        let t80: S = t3 + t79;
-        let t85: S = t10 * t80;
-        let t92: S = t74 + S::constant(0.05) * t85;
-        let t93: S = t23 + t80;
-        let t98: S = t10 * t93;
-        let t99: S = S::constant(2.0) * t98;
-        let t105: S = t74 + S::constant(0.05) * t98;
-        let t115: S = t74 + S::constant(0.1) * t98;
-        let t116: S = t48 + t80;
-        let t128: S = x[0]
-            + (t49 * ::mpc_runtime::Scalar::cos(t47)
-                + (t3 * ::mpc_runtime::Scalar::cos(t2)
-                    + S::constant(2.0)
-                        * (t24 * ::mpc_runtime::Scalar::cos(t22)
-                            + t24 * ::mpc_runtime::Scalar::cos(t36))))
-                * S::constant(0.008333333333333333)
-            + S::constant(0.008333333333333333)
-                * (t116 * ::mpc_runtime::Scalar::cos(t115)
-                    + (t80 * ::mpc_runtime::Scalar::cos(t74)
-                        + S::constant(2.0)
-                            * (t93 * ::mpc_runtime::Scalar::cos(t92)
-                                + t93 * ::mpc_runtime::Scalar::cos(t105))));
-        let t134: S = x[1]
-            + S::constant(0.008333333333333333)
-                * (t49 * ::mpc_runtime::Scalar::sin(t47)
-                    + (t3 * ::mpc_runtime::Scalar::sin(t2)
-                        + S::constant(2.0)
-                            * (t24 * ::mpc_runtime::Scalar::sin(t22)
-                                + t24 * ::mpc_runtime::Scalar::sin(t36))))
-            + S::constant(0.008333333333333333)
-                * (t116 * ::mpc_runtime::Scalar::sin(t115)
-                    + (t80 * ::mpc_runtime::Scalar::sin(t74)
-                        + S::constant(2.0)
-                            * (t93 * ::mpc_runtime::Scalar::sin(t92)
-                                + t93 * ::mpc_runtime::Scalar::sin(t105))));
-        let t140: S = t74
-            + S::constant(0.008333333333333333)
-                * (S::constant(2.0) * (t10 * t116)
-                    + (S::constant(2.0) * t85 + S::constant(2.0) * (t99 + t99)));
-        let t141: S = t79 + t80;
-        [t128, t134, t140, t141]
-    }
-    /// The declared outputs.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn outputs<S: ::mpc_runtime::Scalar>(
-        x: &[S; 4usize],
-        p: &[S; 0usize],
-    ) -> [S; 0usize] {
-        []
-    }
-    ///The step and its Jacobian's 11 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn linearize<S: ::mpc_runtime::Scalar>(
-        x: &[S; 4usize],
-        u: &[S; 2usize],
-        p: &[S; 0usize],
-    ) -> ([S; 4usize], [S; 11usize]) {
-        let t2: S = x[2];
-        let t3: S = x[3];
-        let t4: S = u[0];
-        let t6: S = ::mpc_runtime::Scalar::cos(t2);
-        let t8: S = ::mpc_runtime::Scalar::sin(t2);
-        let t10: S = ::mpc_runtime::Scalar::tan(u[1]);
-        let t11: S = t3 * t10;
-        let t22: S = t2 + t11 * S::constant(0.05);
-        let t23: S = t4 * S::constant(0.025);
-        let t24: S = t3 + t23;
-        let t25: S = ::mpc_runtime::Scalar::cos(t22);
-        let t27: S = ::mpc_runtime::Scalar::sin(t22);
-        let t29: S = t10 * t24;
-        let t30: S = S::constant(2.0) * t29;
-        let t36: S = t2 + S::constant(0.05) * t29;
-        let t37: S = ::mpc_runtime::Scalar::cos(t36);
-        let t39: S = ::mpc_runtime::Scalar::sin(t36);
-        let t47: S = t2 + t29 * S::constant(0.1);
-        let t48: S = t4 * S::constant(0.05);
-        let t49: S = t3 + t48;
-        let t50: S = ::mpc_runtime::Scalar::cos(t47);
-        let t52: S = ::mpc_runtime::Scalar::sin(t47);
-        let t61: S = (t49 * t50 + (t3 * t6 + S::constant(2.0) * (t24 * t25 + t24 * t37)))
-            * S::constant(0.008333333333333333);
-        let t74: S = t2
-            + S::constant(0.008333333333333333)
-                * (S::constant(2.0) * (t10 * t49)
-                    + (t11 * S::constant(2.0) + S::constant(2.0) * (t30 + t30)));
-        let t79: S = S::constant(0.008333333333333333)
-            * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
-        let t80: S = t3 + t79;
-        let t81: S = ::mpc_runtime::Scalar::cos(t74);
-        let t83: S = ::mpc_runtime::Scalar::sin(t74);
-        let t85: S = t10 * t80;
-        let t92: S = t74 + S::constant(0.05) * t85;
-        let t93: S = t23 + t80;
-        let t94: S = ::mpc_runtime::Scalar::cos(t92);
-        let t96: S = ::mpc_runtime::Scalar::sin(t92);
-        let t98: S = t10 * t93;
-        let t99: S = S::constant(2.0) * t98;
-        let t105: S = t74 + S::constant(0.05) * t98;
-        let t106: S = ::mpc_runtime::Scalar::cos(t105);
-        let t108: S = ::mpc_runtime::Scalar::sin(t105);
-        let t115: S = t74 + S::constant(0.1) * t98;
-        let t116: S = t48 + t80;
-        let t117: S = ::mpc_runtime::Scalar::cos(t115);
-        let t119: S = ::mpc_runtime::Scalar::sin(t115);
-        let t127: S = S::constant(0.008333333333333333)
-            * (t116 * t117 + (t80 * t81 + S::constant(2.0) * (t93 * t94 + t93 * t106)));
-        let t128: S = x[0] + t61 + t127;
-        let t134: S = x[1]
-            + S::constant(0.008333333333333333)
-                * (t49 * t52 + (t3 * t8 + S::constant(2.0) * (t24 * t27 + t24 * t39)))
-            + S::constant(0.008333333333333333)
-                * (t116 * t119
-                    + (t80 * t83 + S::constant(2.0) * (t93 * t96 + t93 * t108)));
-        let t140: S = t74
-            + S::constant(0.008333333333333333)
-                * (S::constant(2.0) * (t10 * t116)
-                    + (S::constant(2.0) * t85 + S::constant(2.0) * (t99 + t99)));
-        let t141: S = t79 + t80;
-        let t147: S = -t27;
-        let t150: S = -t39;
-        let t153: S = -t52;
-        let t160: S = -t83;
-        let t165: S = -t96;
-        let t170: S = -t108;
-        let t175: S = -t119;
-        let t182: S = S::constant(0.008333333333333333)
-            * (t49 * t153 + (t3 * -t8 + S::constant(2.0) * (t24 * t147 + t24 * t150)))
-            + S::constant(0.008333333333333333)
-                * (t116 * t175
-                    + (t80 * t160 + S::constant(2.0) * (t93 * t165 + t93 * t170)));
-        let t183: S = t61 + t127;
-        let t184: S = t10 * S::constant(2.0);
-        let t187: S = t10 * S::constant(0.05);
-        let t204: S = t10 * S::constant(0.1);
-        let t225: S = S::constant(0.008333333333333333)
-            * (t184 + (t184 + S::constant(2.0) * (t184 + t184)));
-        let t236: S = t187 + t225;
-        let t257: S = t204 + t225;
-        let t269: S = S::constant(0.008333333333333333)
-            * (t50 + t49 * (t153 * t204)
-                + (t6
-                    + S::constant(2.0)
-                        * (t25 + t24 * (t147 * t187) + (t37 + t24 * (t150 * t187)))))
-            + S::constant(0.008333333333333333)
-                * (t117 + t116 * (t175 * t257)
-                    + (t81 + t80 * (t160 * t225)
-                        + S::constant(2.0)
-                            * (t94 + t93 * (t165 * t236)
-                                + (t106 + t93 * (t170 * t236)))));
-        let t275: S = S::constant(0.008333333333333333)
-            * (t52 + t49 * (t50 * t204)
-                + (t8
-                    + S::constant(2.0)
-                        * (t27 + t24 * (t25 * t187) + (t39 + t24 * (t37 * t187)))))
-            + S::constant(0.008333333333333333)
-                * (t119 + t116 * (t117 * t257)
-                    + (t83 + t80 * (t81 * t225)
-                        + S::constant(2.0)
-                            * (t96 + t93 * (t94 * t236)
-                                + (t108 + t93 * (t106 * t236)))));
-        let t276: S = t225 + t225;
-        let t284: S = t10 * S::constant(0.0012500000000000002);
-        let t296: S = t10 * S::constant(0.0025000000000000005);
-        let t316: S = S::constant(0.008333333333333333)
-            * (t204 + S::constant(2.0) * (t187 + t187));
-        let t332: S = t296 + t316;
-        let t344: S = t10 * S::constant(0.15000000000000002);
-        let t351: S = t316 + t10 * S::constant(0.0037500000000000007);
-        let t366: S = t316 + t10 * S::constant(0.0075000000000000015);
-        let t382: S = S::constant(0.008333333333333333)
-            * (S::constant(0.05) * t50 + t49 * (t153 * t296)
-                + S::constant(2.0)
-                    * (S::constant(0.025) * t25
-                        + (S::constant(0.025) * t37 + t24 * (t150 * t284))))
-            + S::constant(0.008333333333333333)
-                * (S::constant(0.1) * t117 + t116 * (t175 * t366)
-                    + (S::constant(0.05) * t81 + t80 * (t160 * t316)
-                        + S::constant(2.0)
-                            * (t94 * S::constant(0.07500000000000001)
-                                + t93 * (t165 * t332)
-                                + (t106 * S::constant(0.07500000000000001)
-                                    + t93 * (t170 * t351)))));
-        let t388: S = S::constant(0.008333333333333333)
-            * (S::constant(0.05) * t52 + t49 * (t50 * t296)
-                + S::constant(2.0)
-                    * (S::constant(0.025) * t27
-                        + (S::constant(0.025) * t39 + t24 * (t37 * t284))))
-            + S::constant(0.008333333333333333)
-                * (S::constant(0.1) * t119 + t116 * (t117 * t366)
-                    + (S::constant(0.05) * t83 + t80 * (t81 * t316)
-                        + S::constant(2.0)
-                            * (t96 * S::constant(0.07500000000000001)
-                                + t93 * (t94 * t332)
-                                + (t108 * S::constant(0.07500000000000001)
-                                    + t93 * (t106 * t351)))));
-        let t394: S = t316
-            + S::constant(0.008333333333333333)
-                * (t10 * S::constant(0.2) + (t204 + S::constant(2.0) * (t344 + t344)));
-        let t396: S = S::constant(1.0) + t10 * t10;
-        let t397: S = t3 * t396;
-        let t399: S = S::constant(0.05) * t397;
-        let t404: S = t24 * t396;
-        let t405: S = S::constant(2.0) * t404;
-        let t408: S = S::constant(0.05) * t404;
-        let t415: S = S::constant(0.1) * t404;
-        let t434: S = S::constant(0.008333333333333333)
-            * (S::constant(2.0) * (t49 * t396)
-                + (S::constant(2.0) * t397 + S::constant(2.0) * (t405 + t405)));
-        let t439: S = t80 * t396;
-        let t446: S = t434 + S::constant(0.05) * t439;
-        let t451: S = t93 * t396;
-        let t452: S = S::constant(2.0) * t451;
-        let t458: S = t434 + S::constant(0.05) * t451;
-        let t468: S = t434 + S::constant(0.1) * t451;
-        let t480: S = S::constant(0.008333333333333333)
-            * (t49 * (t153 * t415)
-                + S::constant(2.0) * (t24 * (t147 * t399) + t24 * (t150 * t408)))
-            + S::constant(0.008333333333333333)
-                * (t116 * (t175 * t468)
-                    + (t80 * (t160 * t434)
-                        + S::constant(2.0)
-                            * (t93 * (t165 * t446) + t93 * (t170 * t458))));
-        let t486: S = S::constant(0.008333333333333333)
-            * (t49 * (t50 * t415)
-                + S::constant(2.0) * (t24 * (t25 * t399) + t24 * (t37 * t408)))
-            + S::constant(0.008333333333333333)
-                * (t116 * (t117 * t468)
-                    + (t80 * (t81 * t434)
-                        + S::constant(2.0)
-                            * (t93 * (t94 * t446) + t93 * (t106 * t458))));
-        let t492: S = t434
-            + S::constant(0.008333333333333333)
-                * (S::constant(2.0) * (t116 * t396)
-                    + (S::constant(2.0) * t439 + S::constant(2.0) * (t452 + t452)));
-        (
-            [t128, t134, t140, t141],
-            [t182, t269, t183, t275, t276, t382, t480, t388, t486, t394, t492],
-        )
-    }
-    ///The 4 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn observe<S: ::mpc_runtime::Scalar>(
-        x: &[S; 4usize],
-        p: &[S; 0usize],
-    ) -> ([S; 4usize], [S; 0usize]) {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        let t2: S = x[2];
-        let t3: S = x[3];
-        ([t0, t1, t2, t3], [])
-    }
-    /// The observed quantities alone (what the objective needs).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn observed<S: ::mpc_runtime::Scalar>(
-        x: &[S; 4usize],
-        p: &[S; 0usize],
-    ) -> [S; 4usize] {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        let t2: S = x[2];
-        let t3: S = x[3];
-        [t0, t1, t2, t3]
-    }
-}
-impl<T> ::mpc_runtime::mpc::Model for Bicycle<T> {
-    const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
-        name: "Bicycle",
-        states: &["x", "y", "psi", "v"],
-        inputs: &["a", "delta"],
-        params: &[],
-        outputs: &[],
-        prediction: 15usize,
-        control: 3usize,
-        reference: &[
-            ::mpc_runtime::mpc::Quantity::State(0usize),
-            ::mpc_runtime::mpc::Quantity::State(1usize),
-            ::mpc_runtime::mpc::Quantity::State(2usize),
-            ::mpc_runtime::mpc::Quantity::State(3usize),
-        ],
-        track: &[
-            (::mpc_runtime::mpc::Quantity::State(0usize), 5f64),
-            (::mpc_runtime::mpc::Quantity::State(1usize), 5f64),
-            (::mpc_runtime::mpc::Quantity::State(2usize), 1f64),
-            (::mpc_runtime::mpc::Quantity::State(3usize), 1f64),
-        ],
-        terminal: &[],
-        input_weight: &[0.1f64, 0.5f64],
-        input_rate_weight: &[0.1f64, 0.1f64],
-        bounds: &[
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
-                lower: ::mpc_runtime::mpc::Limit::Constant(-2f64),
-                upper: ::mpc_runtime::mpc::Limit::Constant(2f64),
-                soft: None,
-            },
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
-                lower: ::mpc_runtime::mpc::Limit::Constant(-0.5f64),
-                upper: ::mpc_runtime::mpc::Limit::Constant(0.5f64),
-                soft: None,
-            },
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::InputRate(1usize),
-                lower: ::mpc_runtime::mpc::Limit::Constant(-0.3f64),
-                upper: ::mpc_runtime::mpc::Limit::Constant(0.3f64),
-                soft: None,
-            },
-        ],
-        penalties: &[],
-        arrays: &[],
-        mode: ::mpc_runtime::mpc::Mode::Rti,
-        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
-    };
-    fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
-        let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
-        let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
-        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-        next.copy_from_slice(&Bicycle::step(&x, &u, &p));
-    }
-    fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
-        let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-        y.copy_from_slice(&Bicycle::outputs(&x, &p));
-    }
-    #[allow(unused_variables)]
-    fn penalty<S: ::mpc_runtime::Scalar>(j: usize, x: &[S], p: &[S], entry: &[S]) -> S {
-        let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-        panic!("{} has no penalty {j}", "Bicycle")
-    }
-}
 ///The kernels of [`Bicycle`]'s problem and their workspace.
 #[derive(Clone, Debug)]
 struct BicycleKernels<T> {
@@ -559,803 +70,1299 @@ struct BicycleKernels<T> {
     obs: [[T; 4usize]; 15usize],
     obs_jac: [[T; 0usize]; 15usize],
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for BicycleKernels<T> {
-    fn default() -> Self {
-        Self {
-            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 16usize],
-            jac: [[<T as ::mpc_runtime::Real>::ZERO; 11usize]; 15usize],
-            obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 15usize],
-            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
-        }
-    }
-}
 #[allow(clippy::all, unused_variables, unused_mut)]
-impl<
-    T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-> ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 6usize, 2usize>
-for BicycleKernels<T> {
-    type State = BicycleState<T>;
-    type Reference = BicycleReference<T>;
-    type Params = BicycleParams<T>;
-    type States = [[T; 4usize]; 15usize];
-    const LINEARIZATION_OPERATIONS: usize = Bicycle::GENERATED_OPERATIONS;
-    const GRADIENT_OPERATIONS: usize = Bicycle::GRADIENT_OPERATIONS;
-    const OBJECTIVE_OPERATIONS: usize = Bicycle::OBJECTIVE_OPERATIONS;
-    fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 2usize>) {
-        for j in 1..3usize {
-            let r = 0usize + (j - 1) * 1usize + 0usize;
-            qp.a[r][j * 2usize + 1usize] = <T as ::mpc_runtime::Real>::ONE;
-            qp.a[r][(j - 1) * 2usize + 1usize] = -<T as ::mpc_runtime::Real>::ONE;
+const _: () = {
+    impl<S: Copy> BicycleState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 4usize] {
+            [self.x, self.y, self.psi, self.v]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 4usize]) -> Self {
+            Self {
+                x: values[0usize],
+                y: values[1usize],
+                psi: values[2usize],
+                v: values[3usize],
+            }
         }
     }
-    fn check(
-        state: &BicycleState<T>,
-        reference: &BicycleReference<T>,
-        params: &BicycleParams<T>,
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
-        use ::mpc_runtime::mpc::{Argument, SolveError};
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
-        if !finite(&state.to_array()) {
-            return Err(SolveError::NonFinite(Argument::State));
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 4usize> for BicycleState<S> {
+        fn to_array(&self) -> [S; 4usize] {
+            BicycleState::to_array(self)
         }
-        if !reference.track.iter().all(|r| finite(r))
-            || !finite(&reference.input.to_array())
-        {
-            return Err(SolveError::NonFinite(Argument::Reference));
+        fn from_array(values: [S; 4usize]) -> Self {
+            BicycleState::from_array(values)
         }
-        if !finite(&reference.previous_input.to_array()) {
-            return Err(SolveError::NonFinite(Argument::PreviousInput));
-        }
-        if !params.is_finite() {
-            return Err(SolveError::NonFinite(Argument::Params));
-        }
-        Ok(())
     }
-    #[inline(always)]
-    fn linearize(
-        &mut self,
-        moves: &[[T; 2usize]; 3usize],
-        state: &BicycleState<T>,
-        reference: &BicycleReference<T>,
-        params: &BicycleParams<T>,
-    ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+    impl<S: Copy> BicycleInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 2usize] {
+            [self.a, self.delta]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 2usize]) -> Self {
+            Self {
+                a: values[0usize],
+                delta: values[1usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for BicycleInput<S> {
+        fn to_array(&self) -> [S; 2usize] {
+            BicycleInput::to_array(self)
+        }
+        fn from_array(values: [S; 2usize]) -> Self {
+            BicycleInput::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for BicycleParams<S> {
+        fn default() -> Self {
+            Self {
+                _scalar: ::core::marker::PhantomData,
+            }
+        }
+    }
+    impl<S: Copy> BicycleParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 0usize] {
+            []
+        }
+    }
+    impl<S: Copy + Default> BicycleParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 0usize]) -> Self {
+            Self { ..Default::default() }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> BicycleParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for BicycleReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 4usize]; 15usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> BicycleReference<S> {
+        /// The same reference row at every stage.
+        pub fn constant(row: [S; 4usize]) -> Self {
+            Self {
+                track: [row; 15usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl Bicycle {
+        /// Number of states.
+        pub const STATES: usize = 4usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 2usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 15usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 3usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 4usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 0usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 0usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 6usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 2usize;
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t4: S = u[0];
+            let t7: S = t3 * ::mpc_runtime::Scalar::cos(t2);
+            let t9: S = t3 * ::mpc_runtime::Scalar::sin(t2);
+            let t14: S = t3 * ::mpc_runtime::Scalar::tan(u[1]) * S::constant(2.0);
+            [t7, t9, t14, t4]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t4: S = u[0];
+            let t10: S = ::mpc_runtime::Scalar::tan(u[1]);
+            let t11: S = t3 * t10;
+            let t22: S = t2 + t11 * S::constant(0.05);
+            let t23: S = t4 * S::constant(0.025);
+            let t24: S = t3 + t23;
+            let t29: S = t10 * t24;
+            let t30: S = S::constant(2.0) * t29;
+            let t36: S = t2 + S::constant(0.05) * t29;
+            let t47: S = t2 + t29 * S::constant(0.1);
+            let t48: S = t4 * S::constant(0.05);
+            let t49: S = t3 + t48;
+            let t74: S = t2
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0) * (t10 * t49)
+                        + (t11 * S::constant(2.0) + S::constant(2.0) * (t30 + t30)));
+            let t79: S = S::constant(0.008333333333333333)
+                * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
+            let t80: S = t3 + t79;
+            let t85: S = t10 * t80;
+            let t92: S = t74 + S::constant(0.05) * t85;
+            let t93: S = t23 + t80;
+            let t98: S = t10 * t93;
+            let t99: S = S::constant(2.0) * t98;
+            let t105: S = t74 + S::constant(0.05) * t98;
+            let t115: S = t74 + S::constant(0.1) * t98;
+            let t116: S = t48 + t80;
+            let t128: S = x[0]
+                + (t49 * ::mpc_runtime::Scalar::cos(t47)
+                    + (t3 * ::mpc_runtime::Scalar::cos(t2)
+                        + S::constant(2.0)
+                            * (t24 * ::mpc_runtime::Scalar::cos(t22)
+                                + t24 * ::mpc_runtime::Scalar::cos(t36))))
+                    * S::constant(0.008333333333333333)
+                + S::constant(0.008333333333333333)
+                    * (t116 * ::mpc_runtime::Scalar::cos(t115)
+                        + (t80 * ::mpc_runtime::Scalar::cos(t74)
+                            + S::constant(2.0)
+                                * (t93 * ::mpc_runtime::Scalar::cos(t92)
+                                    + t93 * ::mpc_runtime::Scalar::cos(t105))));
+            let t134: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t49 * ::mpc_runtime::Scalar::sin(t47)
+                        + (t3 * ::mpc_runtime::Scalar::sin(t2)
+                            + S::constant(2.0)
+                                * (t24 * ::mpc_runtime::Scalar::sin(t22)
+                                    + t24 * ::mpc_runtime::Scalar::sin(t36))))
+                + S::constant(0.008333333333333333)
+                    * (t116 * ::mpc_runtime::Scalar::sin(t115)
+                        + (t80 * ::mpc_runtime::Scalar::sin(t74)
+                            + S::constant(2.0)
+                                * (t93 * ::mpc_runtime::Scalar::sin(t92)
+                                    + t93 * ::mpc_runtime::Scalar::sin(t105))));
+            let t140: S = t74
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0) * (t10 * t116)
+                        + (S::constant(2.0) * t85 + S::constant(2.0) * (t99 + t99)));
+            let t141: S = t79 + t80;
+            [t128, t134, t140, t141]
+        }
+        /// The declared outputs.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            p: &[S; 0usize],
+        ) -> [S; 0usize] {
+            []
+        }
+        ///The step and its Jacobian's 11 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> ([S; 4usize], [S; 11usize]) {
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t4: S = u[0];
+            let t6: S = ::mpc_runtime::Scalar::cos(t2);
+            let t8: S = ::mpc_runtime::Scalar::sin(t2);
+            let t10: S = ::mpc_runtime::Scalar::tan(u[1]);
+            let t11: S = t3 * t10;
+            let t22: S = t2 + t11 * S::constant(0.05);
+            let t23: S = t4 * S::constant(0.025);
+            let t24: S = t3 + t23;
+            let t25: S = ::mpc_runtime::Scalar::cos(t22);
+            let t27: S = ::mpc_runtime::Scalar::sin(t22);
+            let t29: S = t10 * t24;
+            let t30: S = S::constant(2.0) * t29;
+            let t36: S = t2 + S::constant(0.05) * t29;
+            let t37: S = ::mpc_runtime::Scalar::cos(t36);
+            let t39: S = ::mpc_runtime::Scalar::sin(t36);
+            let t47: S = t2 + t29 * S::constant(0.1);
+            let t48: S = t4 * S::constant(0.05);
+            let t49: S = t3 + t48;
+            let t50: S = ::mpc_runtime::Scalar::cos(t47);
+            let t52: S = ::mpc_runtime::Scalar::sin(t47);
+            let t61: S = (t49 * t50
+                + (t3 * t6 + S::constant(2.0) * (t24 * t25 + t24 * t37)))
+                * S::constant(0.008333333333333333);
+            let t74: S = t2
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0) * (t10 * t49)
+                        + (t11 * S::constant(2.0) + S::constant(2.0) * (t30 + t30)));
+            let t79: S = S::constant(0.008333333333333333)
+                * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
+            let t80: S = t3 + t79;
+            let t81: S = ::mpc_runtime::Scalar::cos(t74);
+            let t83: S = ::mpc_runtime::Scalar::sin(t74);
+            let t85: S = t10 * t80;
+            let t92: S = t74 + S::constant(0.05) * t85;
+            let t93: S = t23 + t80;
+            let t94: S = ::mpc_runtime::Scalar::cos(t92);
+            let t96: S = ::mpc_runtime::Scalar::sin(t92);
+            let t98: S = t10 * t93;
+            let t99: S = S::constant(2.0) * t98;
+            let t105: S = t74 + S::constant(0.05) * t98;
+            let t106: S = ::mpc_runtime::Scalar::cos(t105);
+            let t108: S = ::mpc_runtime::Scalar::sin(t105);
+            let t115: S = t74 + S::constant(0.1) * t98;
+            let t116: S = t48 + t80;
+            let t117: S = ::mpc_runtime::Scalar::cos(t115);
+            let t119: S = ::mpc_runtime::Scalar::sin(t115);
+            let t127: S = S::constant(0.008333333333333333)
+                * (t116 * t117
+                    + (t80 * t81 + S::constant(2.0) * (t93 * t94 + t93 * t106)));
+            let t128: S = x[0] + t61 + t127;
+            let t134: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t49 * t52
+                        + (t3 * t8 + S::constant(2.0) * (t24 * t27 + t24 * t39)))
+                + S::constant(0.008333333333333333)
+                    * (t116 * t119
+                        + (t80 * t83 + S::constant(2.0) * (t93 * t96 + t93 * t108)));
+            let t140: S = t74
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0) * (t10 * t116)
+                        + (S::constant(2.0) * t85 + S::constant(2.0) * (t99 + t99)));
+            let t141: S = t79 + t80;
+            let t147: S = -t27;
+            let t150: S = -t39;
+            let t153: S = -t52;
+            let t160: S = -t83;
+            let t165: S = -t96;
+            let t170: S = -t108;
+            let t175: S = -t119;
+            let t182: S = S::constant(0.008333333333333333)
+                * (t49 * t153
+                    + (t3 * -t8 + S::constant(2.0) * (t24 * t147 + t24 * t150)))
+                + S::constant(0.008333333333333333)
+                    * (t116 * t175
+                        + (t80 * t160 + S::constant(2.0) * (t93 * t165 + t93 * t170)));
+            let t183: S = t61 + t127;
+            let t184: S = t10 * S::constant(2.0);
+            let t187: S = t10 * S::constant(0.05);
+            let t204: S = t10 * S::constant(0.1);
+            let t225: S = S::constant(0.008333333333333333)
+                * (t184 + (t184 + S::constant(2.0) * (t184 + t184)));
+            let t236: S = t187 + t225;
+            let t257: S = t204 + t225;
+            let t269: S = S::constant(0.008333333333333333)
+                * (t50 + t49 * (t153 * t204)
+                    + (t6
+                        + S::constant(2.0)
+                            * (t25 + t24 * (t147 * t187) + (t37 + t24 * (t150 * t187)))))
+                + S::constant(0.008333333333333333)
+                    * (t117 + t116 * (t175 * t257)
+                        + (t81 + t80 * (t160 * t225)
+                            + S::constant(2.0)
+                                * (t94 + t93 * (t165 * t236)
+                                    + (t106 + t93 * (t170 * t236)))));
+            let t275: S = S::constant(0.008333333333333333)
+                * (t52 + t49 * (t50 * t204)
+                    + (t8
+                        + S::constant(2.0)
+                            * (t27 + t24 * (t25 * t187) + (t39 + t24 * (t37 * t187)))))
+                + S::constant(0.008333333333333333)
+                    * (t119 + t116 * (t117 * t257)
+                        + (t83 + t80 * (t81 * t225)
+                            + S::constant(2.0)
+                                * (t96 + t93 * (t94 * t236)
+                                    + (t108 + t93 * (t106 * t236)))));
+            let t276: S = t225 + t225;
+            let t284: S = t10 * S::constant(0.0012500000000000002);
+            let t296: S = t10 * S::constant(0.0025000000000000005);
+            let t316: S = S::constant(0.008333333333333333)
+                * (t204 + S::constant(2.0) * (t187 + t187));
+            let t332: S = t296 + t316;
+            let t344: S = t10 * S::constant(0.15000000000000002);
+            let t351: S = t316 + t10 * S::constant(0.0037500000000000007);
+            let t366: S = t316 + t10 * S::constant(0.0075000000000000015);
+            let t382: S = S::constant(0.008333333333333333)
+                * (S::constant(0.05) * t50 + t49 * (t153 * t296)
+                    + S::constant(2.0)
+                        * (S::constant(0.025) * t25
+                            + (S::constant(0.025) * t37 + t24 * (t150 * t284))))
+                + S::constant(0.008333333333333333)
+                    * (S::constant(0.1) * t117 + t116 * (t175 * t366)
+                        + (S::constant(0.05) * t81 + t80 * (t160 * t316)
+                            + S::constant(2.0)
+                                * (t94 * S::constant(0.07500000000000001)
+                                    + t93 * (t165 * t332)
+                                    + (t106 * S::constant(0.07500000000000001)
+                                        + t93 * (t170 * t351)))));
+            let t388: S = S::constant(0.008333333333333333)
+                * (S::constant(0.05) * t52 + t49 * (t50 * t296)
+                    + S::constant(2.0)
+                        * (S::constant(0.025) * t27
+                            + (S::constant(0.025) * t39 + t24 * (t37 * t284))))
+                + S::constant(0.008333333333333333)
+                    * (S::constant(0.1) * t119 + t116 * (t117 * t366)
+                        + (S::constant(0.05) * t83 + t80 * (t81 * t316)
+                            + S::constant(2.0)
+                                * (t96 * S::constant(0.07500000000000001)
+                                    + t93 * (t94 * t332)
+                                    + (t108 * S::constant(0.07500000000000001)
+                                        + t93 * (t106 * t351)))));
+            let t394: S = t316
+                + S::constant(0.008333333333333333)
+                    * (t10 * S::constant(0.2)
+                        + (t204 + S::constant(2.0) * (t344 + t344)));
+            let t396: S = S::constant(1.0) + t10 * t10;
+            let t397: S = t3 * t396;
+            let t399: S = S::constant(0.05) * t397;
+            let t404: S = t24 * t396;
+            let t405: S = S::constant(2.0) * t404;
+            let t408: S = S::constant(0.05) * t404;
+            let t415: S = S::constant(0.1) * t404;
+            let t434: S = S::constant(0.008333333333333333)
+                * (S::constant(2.0) * (t49 * t396)
+                    + (S::constant(2.0) * t397 + S::constant(2.0) * (t405 + t405)));
+            let t439: S = t80 * t396;
+            let t446: S = t434 + S::constant(0.05) * t439;
+            let t451: S = t93 * t396;
+            let t452: S = S::constant(2.0) * t451;
+            let t458: S = t434 + S::constant(0.05) * t451;
+            let t468: S = t434 + S::constant(0.1) * t451;
+            let t480: S = S::constant(0.008333333333333333)
+                * (t49 * (t153 * t415)
+                    + S::constant(2.0) * (t24 * (t147 * t399) + t24 * (t150 * t408)))
+                + S::constant(0.008333333333333333)
+                    * (t116 * (t175 * t468)
+                        + (t80 * (t160 * t434)
+                            + S::constant(2.0)
+                                * (t93 * (t165 * t446) + t93 * (t170 * t458))));
+            let t486: S = S::constant(0.008333333333333333)
+                * (t49 * (t50 * t415)
+                    + S::constant(2.0) * (t24 * (t25 * t399) + t24 * (t37 * t408)))
+                + S::constant(0.008333333333333333)
+                    * (t116 * (t117 * t468)
+                        + (t80 * (t81 * t434)
+                            + S::constant(2.0)
+                                * (t93 * (t94 * t446) + t93 * (t106 * t458))));
+            let t492: S = t434
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0) * (t116 * t396)
+                        + (S::constant(2.0) * t439 + S::constant(2.0) * (t452 + t452)));
+            (
+                [t128, t134, t140, t141],
+                [t182, t269, t183, t275, t276, t382, t480, t388, t486, t394, t492],
+            )
+        }
+        ///The 4 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            p: &[S; 0usize],
+        ) -> ([S; 4usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            ([t0, t1, t2, t3], [])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            [t0, t1, t2, t3]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for Bicycle<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "Bicycle",
+            states: &["x", "y", "psi", "v"],
+            inputs: &["a", "delta"],
+            params: &[],
+            outputs: &[],
+            prediction: 15usize,
+            control: 3usize,
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::State(0usize),
+                ::mpc_runtime::mpc::Quantity::State(1usize),
+                ::mpc_runtime::mpc::Quantity::State(2usize),
+                ::mpc_runtime::mpc::Quantity::State(3usize),
+            ],
+            track: &[
+                (::mpc_runtime::mpc::Quantity::State(0usize), 5f64),
+                (::mpc_runtime::mpc::Quantity::State(1usize), 5f64),
+                (::mpc_runtime::mpc::Quantity::State(2usize), 1f64),
+                (::mpc_runtime::mpc::Quantity::State(3usize), 1f64),
+            ],
+            terminal: &[],
+            input_weight: &[0.1f64, 0.5f64],
+            input_rate_weight: &[0.1f64, 0.1f64],
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-2f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(2f64),
+                    soft: None,
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-0.5f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(0.5f64),
+                    soft: None,
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::InputRate(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-0.3f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(0.3f64),
+                    soft: None,
+                },
+            ],
+            penalties: &[],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Rti,
+            warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
         };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..15usize {
-            let u = moves[k.min(2usize)];
-            let (next, jac) = Bicycle::linearize(&self.xbar[k], &u, &p);
-            finite_model = finite_model & finite(&jac);
-            self.jac[k] = jac;
-            let (obs, obs_jac) = Bicycle::observe(&next, &p);
-            finite_model = finite_model & finite(&next) & finite(&obs)
-                & finite(&obs_jac);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(5.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(5.0) * e * e;
-            let e = obs[2usize] - reference.track[k][2usize];
-            cost += T::constant(1.0) * e * e;
-            let e = obs[3usize] - reference.track[k][3usize];
-            cost += T::constant(1.0) * e * e;
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            self.xbar[k + 1] = next;
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&Bicycle::step(&x, &u, &p));
         }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.1) * d * d;
+        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+            let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&Bicycle::outputs(&x, &p));
         }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost += T::constant(0.5) * e * e + T::constant(0.1) * d * d;
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            panic!("{} has no penalty {j}", "Bicycle")
         }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        Ok(cost)
     }
-    #[inline(always)]
-    fn condense(
-        &mut self,
-        qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 2usize>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &BicycleReference<T>,
-    ) {
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        {
-            let c0: T = moves[0][0];
-            let c1: T = moves[0][1];
-            let c2: T = moves[1][0];
-            let c3: T = moves[1][1];
-            let c4: T = moves[2][0];
-            let c5: T = moves[2][1];
-            let c7: T = uref[1];
-            let c13: T = uref[0] * T::constant(-0.2);
-            let c25: T = c2 * T::constant(-0.2);
-            let c29: T = c3 * T::constant(-0.2);
-            let c55: T = self.jac[0][5];
-            let c56: T = self.jac[0][6];
-            let c57: T = self.jac[0][7];
-            let c58: T = self.jac[0][8];
-            let c59: T = self.jac[0][9];
-            let c60: T = self.jac[0][10];
-            let c84: T = self.obs[0][0] - reference.track[0][0];
-            let c86: T = c55 * T::constant(10.0);
-            let c91: T = c56 * T::constant(10.0);
-            let c97: T = self.obs[0][1] - reference.track[0][1];
-            let c98: T = c57 * T::constant(10.0);
-            let c103: T = c58 * T::constant(10.0);
-            let c110: T = self.obs[0][2] - reference.track[0][2];
-            let c112: T = c59 * T::constant(2.0);
-            let c117: T = c60 * T::constant(2.0);
-            let c122: T = c60 * c117;
-            let c130: T = self.jac[1][0];
-            let c132: T = self.jac[1][2];
-            let c135: T = self.jac[1][5];
-            let c136: T = self.jac[1][6];
-            let c137: T = self.jac[1][7];
-            let c138: T = self.jac[1][8];
-            let c139: T = self.jac[1][9];
-            let c140: T = self.jac[1][10];
-            let c152: T = c55 + c59 * c130 + T::constant(0.1) * self.jac[1][1];
-            let c154: T = c56 + c60 * c130;
-            let c158: T = c57 + c59 * c132 + T::constant(0.1) * self.jac[1][3];
-            let c160: T = c58 + c60 * c132;
-            let c162: T = c59 + T::constant(0.1) * self.jac[1][4];
-            let c189: T = self.obs[1][0] - reference.track[1][0];
-            let c190: T = T::constant(10.0) * c152;
-            let c195: T = T::constant(10.0) * c154;
-            let c202: T = T::constant(10.0) * c135;
-            let c210: T = T::constant(10.0) * c136;
-            let c219: T = self.obs[1][1] - reference.track[1][1];
-            let c220: T = T::constant(10.0) * c158;
-            let c225: T = T::constant(10.0) * c160;
-            let c232: T = T::constant(10.0) * c137;
-            let c241: T = T::constant(10.0) * c138;
-            let c252: T = self.obs[1][2] - reference.track[1][2];
-            let c253: T = T::constant(2.0) * c162;
-            let c263: T = T::constant(2.0) * c139;
-            let c272: T = T::constant(2.0) * c140;
-            let c277: T = c60 * c272;
-            let c281: T = c140 * c272;
-            let c284: T = T::constant(0.2) * (self.obs[1][3] - reference.track[1][3]);
-            let c290: T = self.jac[2][0];
-            let c292: T = self.jac[2][2];
-            let c295: T = self.jac[2][5];
-            let c296: T = self.jac[2][6];
-            let c297: T = self.jac[2][7];
-            let c298: T = self.jac[2][8];
-            let c299: T = self.jac[2][9];
-            let c300: T = self.jac[2][10];
-            let c311: T = T::constant(0.1) * self.jac[2][1];
-            let c312: T = c152 + c162 * c290 + c311;
-            let c314: T = c154 + c60 * c290;
-            let c317: T = c311 + (c135 + c139 * c290);
-            let c319: T = c136 + c140 * c290;
-            let c322: T = T::constant(0.1) * self.jac[2][3];
-            let c323: T = c158 + c162 * c292 + c322;
-            let c325: T = c160 + c60 * c292;
-            let c328: T = c322 + (c137 + c139 * c292);
-            let c330: T = c138 + c140 * c292;
-            let c331: T = T::constant(0.1) * self.jac[2][4];
-            let c332: T = c162 + c331;
-            let c333: T = c139 + c331;
-            let c372: T = self.obs[2][0] - reference.track[2][0];
-            let c373: T = T::constant(10.0) * c312;
-            let c378: T = T::constant(10.0) * c314;
-            let c385: T = T::constant(10.0) * c317;
-            let c394: T = T::constant(10.0) * c319;
-            let c405: T = T::constant(10.0) * c295;
-            let c415: T = T::constant(10.0) * c296;
-            let c426: T = self.obs[2][1] - reference.track[2][1];
-            let c427: T = T::constant(10.0) * c323;
-            let c432: T = T::constant(10.0) * c325;
-            let c439: T = T::constant(10.0) * c328;
-            let c448: T = T::constant(10.0) * c330;
-            let c459: T = T::constant(10.0) * c297;
-            let c472: T = T::constant(10.0) * c298;
-            let c487: T = self.obs[2][2] - reference.track[2][2];
-            let c488: T = T::constant(2.0) * c332;
-            let c498: T = T::constant(2.0) * c333;
-            let c515: T = T::constant(2.0) * c299;
-            let c528: T = T::constant(2.0) * c300;
-            let c544: T = T::constant(0.2) * (self.obs[2][3] - reference.track[2][3]);
-            let c554: T = self.jac[3][0];
-            let c556: T = self.jac[3][2];
-            let c575: T = T::constant(0.1) * self.jac[3][1];
-            let c576: T = c312 + c332 * c554 + c575;
-            let c578: T = c314 + c60 * c554;
-            let c581: T = c575 + (c317 + c333 * c554);
-            let c583: T = c319 + c140 * c554;
-            let c587: T = self.jac[3][5] + (c575 + (c295 + c299 * c554));
-            let c590: T = self.jac[3][6] + (c296 + c300 * c554);
-            let c593: T = T::constant(0.1) * self.jac[3][3];
-            let c594: T = c323 + c332 * c556 + c593;
-            let c596: T = c325 + c60 * c556;
-            let c599: T = c593 + (c328 + c333 * c556);
-            let c601: T = c330 + c140 * c556;
-            let c605: T = self.jac[3][7] + (c593 + (c297 + c299 * c556));
-            let c608: T = self.jac[3][8] + (c298 + c300 * c556);
-            let c609: T = T::constant(0.1) * self.jac[3][4];
-            let c610: T = c332 + c609;
-            let c611: T = c333 + c609;
-            let c613: T = self.jac[3][9] + (c299 + c609);
-            let c614: T = c300 + self.jac[3][10];
-            let c653: T = self.obs[3][0] - reference.track[3][0];
-            let c654: T = T::constant(10.0) * c576;
-            let c659: T = T::constant(10.0) * c578;
-            let c666: T = T::constant(10.0) * c581;
-            let c675: T = T::constant(10.0) * c583;
-            let c686: T = T::constant(10.0) * c587;
-            let c699: T = T::constant(10.0) * c590;
-            let c714: T = self.obs[3][1] - reference.track[3][1];
-            let c715: T = T::constant(10.0) * c594;
-            let c720: T = T::constant(10.0) * c596;
-            let c727: T = T::constant(10.0) * c599;
-            let c736: T = T::constant(10.0) * c601;
-            let c747: T = T::constant(10.0) * c605;
-            let c760: T = T::constant(10.0) * c608;
-            let c775: T = self.obs[3][2] - reference.track[3][2];
-            let c776: T = T::constant(2.0) * c610;
-            let c786: T = T::constant(2.0) * c611;
-            let c803: T = T::constant(2.0) * c613;
-            let c816: T = T::constant(2.0) * c614;
-            let c831: T = self.obs[3][3] - reference.track[3][3];
-            let c832: T = T::constant(0.2) * c831;
-            let c845: T = self.jac[4][0];
-            let c846: T = self.jac[4][1];
-            let c847: T = self.jac[4][2];
-            let c848: T = self.jac[4][3];
-            let c849: T = self.jac[4][4];
-            let c866: T = T::constant(0.1) * c846;
-            let c867: T = c576 + c610 * c845 + c866;
-            let c869: T = c578 + c60 * c845;
-            let c872: T = c866 + (c581 + c611 * c845);
-            let c874: T = c583 + c140 * c845;
-            let c879: T = self.jac[4][5]
-                + (c587 + c613 * c845 + T::constant(0.2) * c846);
-            let c882: T = self.jac[4][6] + (c590 + c614 * c845);
-            let c885: T = T::constant(0.1) * c848;
-            let c886: T = c594 + c610 * c847 + c885;
-            let c888: T = c596 + c60 * c847;
-            let c891: T = c885 + (c599 + c611 * c847);
-            let c893: T = c601 + c140 * c847;
-            let c898: T = self.jac[4][7]
-                + (c605 + c613 * c847 + T::constant(0.2) * c848);
-            let c901: T = self.jac[4][8] + (c608 + c614 * c847);
-            let c902: T = T::constant(0.1) * c849;
-            let c903: T = c610 + c902;
-            let c904: T = c611 + c902;
-            let c907: T = self.jac[4][9] + (c613 + T::constant(0.2) * c849);
-            let c908: T = c614 + self.jac[4][10];
-            let c948: T = self.obs[4][0] - reference.track[4][0];
-            let c949: T = T::constant(10.0) * c867;
-            let c954: T = T::constant(10.0) * c869;
-            let c961: T = T::constant(10.0) * c872;
-            let c970: T = T::constant(10.0) * c874;
-            let c981: T = T::constant(10.0) * c879;
-            let c994: T = T::constant(10.0) * c882;
-            let c1009: T = self.obs[4][1] - reference.track[4][1];
-            let c1010: T = T::constant(10.0) * c886;
-            let c1015: T = T::constant(10.0) * c888;
-            let c1022: T = T::constant(10.0) * c891;
-            let c1031: T = T::constant(10.0) * c893;
-            let c1042: T = T::constant(10.0) * c898;
-            let c1055: T = T::constant(10.0) * c901;
-            let c1070: T = self.obs[4][2] - reference.track[4][2];
-            let c1071: T = T::constant(2.0) * c903;
-            let c1081: T = T::constant(2.0) * c904;
-            let c1098: T = T::constant(2.0) * c907;
-            let c1111: T = T::constant(2.0) * c908;
-            let c1126: T = self.obs[4][3] - reference.track[4][3];
-            let c1127: T = T::constant(0.2) * c1126;
-            let c1140: T = self.jac[5][0];
-            let c1141: T = self.jac[5][1];
-            let c1142: T = self.jac[5][2];
-            let c1143: T = self.jac[5][3];
-            let c1144: T = self.jac[5][4];
-            let c1161: T = T::constant(0.1) * c1141;
-            let c1162: T = c867 + c903 * c1140 + c1161;
-            let c1164: T = c869 + c60 * c1140;
-            let c1167: T = c1161 + (c872 + c904 * c1140);
-            let c1169: T = c874 + c140 * c1140;
-            let c1174: T = self.jac[5][5]
-                + (c879 + c907 * c1140 + T::constant(0.30000000000000004) * c1141);
-            let c1177: T = self.jac[5][6] + (c882 + c908 * c1140);
-            let c1180: T = T::constant(0.1) * c1143;
-            let c1181: T = c886 + c903 * c1142 + c1180;
-            let c1183: T = c888 + c60 * c1142;
-            let c1186: T = c1180 + (c891 + c904 * c1142);
-            let c1188: T = c893 + c140 * c1142;
-            let c1193: T = self.jac[5][7]
-                + (c898 + c907 * c1142 + T::constant(0.30000000000000004) * c1143);
-            let c1196: T = self.jac[5][8] + (c901 + c908 * c1142);
-            let c1197: T = T::constant(0.1) * c1144;
-            let c1198: T = c903 + c1197;
-            let c1199: T = c904 + c1197;
-            let c1202: T = self.jac[5][9]
-                + (c907 + T::constant(0.30000000000000004) * c1144);
-            let c1203: T = c908 + self.jac[5][10];
-            let c1241: T = self.obs[5][0] - reference.track[5][0];
-            let c1242: T = T::constant(10.0) * c1162;
-            let c1247: T = T::constant(10.0) * c1164;
-            let c1254: T = T::constant(10.0) * c1167;
-            let c1263: T = T::constant(10.0) * c1169;
-            let c1274: T = T::constant(10.0) * c1174;
-            let c1287: T = T::constant(10.0) * c1177;
-            let c1302: T = self.obs[5][1] - reference.track[5][1];
-            let c1303: T = T::constant(10.0) * c1181;
-            let c1308: T = T::constant(10.0) * c1183;
-            let c1315: T = T::constant(10.0) * c1186;
-            let c1324: T = T::constant(10.0) * c1188;
-            let c1335: T = T::constant(10.0) * c1193;
-            let c1348: T = T::constant(10.0) * c1196;
-            let c1363: T = self.obs[5][2] - reference.track[5][2];
-            let c1364: T = T::constant(2.0) * c1198;
-            let c1374: T = T::constant(2.0) * c1199;
-            let c1391: T = T::constant(2.0) * c1202;
-            let c1404: T = T::constant(2.0) * c1203;
-            let c1419: T = self.obs[5][3] - reference.track[5][3];
-            let c1420: T = T::constant(0.2) * c1419;
-            let c1433: T = self.jac[6][0];
-            let c1434: T = self.jac[6][1];
-            let c1435: T = self.jac[6][2];
-            let c1436: T = self.jac[6][3];
-            let c1437: T = self.jac[6][4];
-            let c1454: T = T::constant(0.1) * c1434;
-            let c1455: T = c1162 + c1198 * c1433 + c1454;
-            let c1457: T = c1164 + c60 * c1433;
-            let c1460: T = c1454 + (c1167 + c1199 * c1433);
-            let c1462: T = c1169 + c140 * c1433;
-            let c1467: T = self.jac[6][5]
-                + (c1174 + c1202 * c1433 + T::constant(0.4) * c1434);
-            let c1470: T = self.jac[6][6] + (c1177 + c1203 * c1433);
-            let c1473: T = T::constant(0.1) * c1436;
-            let c1474: T = c1181 + c1198 * c1435 + c1473;
-            let c1476: T = c1183 + c60 * c1435;
-            let c1479: T = c1473 + (c1186 + c1199 * c1435);
-            let c1481: T = c1188 + c140 * c1435;
-            let c1486: T = self.jac[6][7]
-                + (c1193 + c1202 * c1435 + T::constant(0.4) * c1436);
-            let c1489: T = self.jac[6][8] + (c1196 + c1203 * c1435);
-            let c1490: T = T::constant(0.1) * c1437;
-            let c1491: T = c1198 + c1490;
-            let c1492: T = c1199 + c1490;
-            let c1495: T = self.jac[6][9] + (c1202 + T::constant(0.4) * c1437);
-            let c1496: T = c1203 + self.jac[6][10];
-            let c1536: T = self.obs[6][0] - reference.track[6][0];
-            let c1537: T = T::constant(10.0) * c1455;
-            let c1542: T = T::constant(10.0) * c1457;
-            let c1549: T = T::constant(10.0) * c1460;
-            let c1558: T = T::constant(10.0) * c1462;
-            let c1569: T = T::constant(10.0) * c1467;
-            let c1582: T = T::constant(10.0) * c1470;
-            let c1597: T = self.obs[6][1] - reference.track[6][1];
-            let c1598: T = T::constant(10.0) * c1474;
-            let c1603: T = T::constant(10.0) * c1476;
-            let c1610: T = T::constant(10.0) * c1479;
-            let c1619: T = T::constant(10.0) * c1481;
-            let c1630: T = T::constant(10.0) * c1486;
-            let c1643: T = T::constant(10.0) * c1489;
-            let c1658: T = self.obs[6][2] - reference.track[6][2];
-            let c1659: T = T::constant(2.0) * c1491;
-            let c1669: T = T::constant(2.0) * c1492;
-            let c1686: T = T::constant(2.0) * c1495;
-            let c1699: T = T::constant(2.0) * c1496;
-            let c1714: T = self.obs[6][3] - reference.track[6][3];
-            let c1715: T = T::constant(0.2) * c1714;
-            let c1725: T = self.jac[7][0];
-            let c1726: T = self.jac[7][1];
-            let c1727: T = self.jac[7][2];
-            let c1728: T = self.jac[7][3];
-            let c1729: T = self.jac[7][4];
-            let c1746: T = T::constant(0.1) * c1726;
-            let c1747: T = c1455 + c1491 * c1725 + c1746;
-            let c1749: T = c1457 + c60 * c1725;
-            let c1752: T = c1746 + (c1460 + c1492 * c1725);
-            let c1754: T = c1462 + c140 * c1725;
-            let c1759: T = self.jac[7][5]
-                + (c1467 + c1495 * c1725 + T::constant(0.5) * c1726);
-            let c1762: T = self.jac[7][6] + (c1470 + c1496 * c1725);
-            let c1765: T = T::constant(0.1) * c1728;
-            let c1766: T = c1474 + c1491 * c1727 + c1765;
-            let c1768: T = c1476 + c60 * c1727;
-            let c1771: T = c1765 + (c1479 + c1492 * c1727);
-            let c1773: T = c1481 + c140 * c1727;
-            let c1778: T = self.jac[7][7]
-                + (c1486 + c1495 * c1727 + T::constant(0.5) * c1728);
-            let c1781: T = self.jac[7][8] + (c1489 + c1496 * c1727);
-            let c1782: T = T::constant(0.1) * c1729;
-            let c1783: T = c1491 + c1782;
-            let c1784: T = c1492 + c1782;
-            let c1787: T = self.jac[7][9] + (c1495 + T::constant(0.5) * c1729);
-            let c1788: T = c1496 + self.jac[7][10];
-            let c1828: T = self.obs[7][0] - reference.track[7][0];
-            let c1829: T = T::constant(10.0) * c1747;
-            let c1834: T = T::constant(10.0) * c1749;
-            let c1841: T = T::constant(10.0) * c1752;
-            let c1850: T = T::constant(10.0) * c1754;
-            let c1861: T = T::constant(10.0) * c1759;
-            let c1874: T = T::constant(10.0) * c1762;
-            let c1889: T = self.obs[7][1] - reference.track[7][1];
-            let c1890: T = T::constant(10.0) * c1766;
-            let c1895: T = T::constant(10.0) * c1768;
-            let c1902: T = T::constant(10.0) * c1771;
-            let c1911: T = T::constant(10.0) * c1773;
-            let c1922: T = T::constant(10.0) * c1778;
-            let c1935: T = T::constant(10.0) * c1781;
-            let c1950: T = self.obs[7][2] - reference.track[7][2];
-            let c1951: T = T::constant(2.0) * c1783;
-            let c1961: T = T::constant(2.0) * c1784;
-            let c1978: T = T::constant(2.0) * c1787;
-            let c1991: T = T::constant(2.0) * c1788;
-            let c2006: T = self.obs[7][3] - reference.track[7][3];
-            let c2007: T = T::constant(0.2) * c2006;
-            let c2020: T = self.jac[8][0];
-            let c2021: T = self.jac[8][1];
-            let c2022: T = self.jac[8][2];
-            let c2023: T = self.jac[8][3];
-            let c2024: T = self.jac[8][4];
-            let c2041: T = T::constant(0.1) * c2021;
-            let c2042: T = c1747 + c1783 * c2020 + c2041;
-            let c2044: T = c1749 + c60 * c2020;
-            let c2047: T = c2041 + (c1752 + c1784 * c2020);
-            let c2049: T = c1754 + c140 * c2020;
-            let c2054: T = self.jac[8][5]
-                + (c1759 + c1787 * c2020 + T::constant(0.6) * c2021);
-            let c2057: T = self.jac[8][6] + (c1762 + c1788 * c2020);
-            let c2060: T = T::constant(0.1) * c2023;
-            let c2061: T = c1766 + c1783 * c2022 + c2060;
-            let c2063: T = c1768 + c60 * c2022;
-            let c2066: T = c2060 + (c1771 + c1784 * c2022);
-            let c2068: T = c1773 + c140 * c2022;
-            let c2073: T = self.jac[8][7]
-                + (c1778 + c1787 * c2022 + T::constant(0.6) * c2023);
-            let c2076: T = self.jac[8][8] + (c1781 + c1788 * c2022);
-            let c2077: T = T::constant(0.1) * c2024;
-            let c2078: T = c1783 + c2077;
-            let c2079: T = c1784 + c2077;
-            let c2082: T = self.jac[8][9] + (c1787 + T::constant(0.6) * c2024);
-            let c2083: T = c1788 + self.jac[8][10];
-            let c2123: T = self.obs[8][0] - reference.track[8][0];
-            let c2124: T = T::constant(10.0) * c2042;
-            let c2129: T = T::constant(10.0) * c2044;
-            let c2136: T = T::constant(10.0) * c2047;
-            let c2145: T = T::constant(10.0) * c2049;
-            let c2156: T = T::constant(10.0) * c2054;
-            let c2169: T = T::constant(10.0) * c2057;
-            let c2184: T = self.obs[8][1] - reference.track[8][1];
-            let c2185: T = T::constant(10.0) * c2061;
-            let c2190: T = T::constant(10.0) * c2063;
-            let c2197: T = T::constant(10.0) * c2066;
-            let c2206: T = T::constant(10.0) * c2068;
-            let c2217: T = T::constant(10.0) * c2073;
-            let c2230: T = T::constant(10.0) * c2076;
-            let c2245: T = self.obs[8][2] - reference.track[8][2];
-            let c2246: T = T::constant(2.0) * c2078;
-            let c2256: T = T::constant(2.0) * c2079;
-            let c2273: T = T::constant(2.0) * c2082;
-            let c2286: T = T::constant(2.0) * c2083;
-            let c2301: T = self.obs[8][3] - reference.track[8][3];
-            let c2302: T = T::constant(0.2) * c2301;
-            let c2315: T = self.jac[9][0];
-            let c2316: T = self.jac[9][1];
-            let c2317: T = self.jac[9][2];
-            let c2318: T = self.jac[9][3];
-            let c2319: T = self.jac[9][4];
-            let c2336: T = T::constant(0.1) * c2316;
-            let c2337: T = c2042 + c2078 * c2315 + c2336;
-            let c2339: T = c2044 + c60 * c2315;
-            let c2342: T = c2336 + (c2047 + c2079 * c2315);
-            let c2344: T = c2049 + c140 * c2315;
-            let c2349: T = self.jac[9][5]
-                + (c2054 + c2082 * c2315 + T::constant(0.7) * c2316);
-            let c2352: T = self.jac[9][6] + (c2057 + c2083 * c2315);
-            let c2355: T = T::constant(0.1) * c2318;
-            let c2356: T = c2061 + c2078 * c2317 + c2355;
-            let c2358: T = c2063 + c60 * c2317;
-            let c2361: T = c2355 + (c2066 + c2079 * c2317);
-            let c2363: T = c2068 + c140 * c2317;
-            let c2368: T = self.jac[9][7]
-                + (c2073 + c2082 * c2317 + T::constant(0.7) * c2318);
-            let c2371: T = self.jac[9][8] + (c2076 + c2083 * c2317);
-            let c2372: T = T::constant(0.1) * c2319;
-            let c2373: T = c2078 + c2372;
-            let c2374: T = c2079 + c2372;
-            let c2377: T = self.jac[9][9] + (c2082 + T::constant(0.7) * c2319);
-            let c2378: T = c2083 + self.jac[9][10];
-            let c2418: T = self.obs[9][0] - reference.track[9][0];
-            let c2419: T = T::constant(10.0) * c2337;
-            let c2424: T = T::constant(10.0) * c2339;
-            let c2431: T = T::constant(10.0) * c2342;
-            let c2440: T = T::constant(10.0) * c2344;
-            let c2451: T = T::constant(10.0) * c2349;
-            let c2464: T = T::constant(10.0) * c2352;
-            let c2479: T = self.obs[9][1] - reference.track[9][1];
-            let c2480: T = T::constant(10.0) * c2356;
-            let c2485: T = T::constant(10.0) * c2358;
-            let c2492: T = T::constant(10.0) * c2361;
-            let c2501: T = T::constant(10.0) * c2363;
-            let c2512: T = T::constant(10.0) * c2368;
-            let c2525: T = T::constant(10.0) * c2371;
-            let c2540: T = self.obs[9][2] - reference.track[9][2];
-            let c2541: T = T::constant(2.0) * c2373;
-            let c2551: T = T::constant(2.0) * c2374;
-            let c2568: T = T::constant(2.0) * c2377;
-            let c2581: T = T::constant(2.0) * c2378;
-            let c2596: T = self.obs[9][3] - reference.track[9][3];
-            let c2597: T = T::constant(0.2) * c2596;
-            let c2611: T = self.jac[10][0];
-            let c2612: T = self.jac[10][1];
-            let c2613: T = self.jac[10][2];
-            let c2614: T = self.jac[10][3];
-            let c2615: T = self.jac[10][4];
-            let c2632: T = T::constant(0.1) * c2612;
-            let c2633: T = c2337 + c2373 * c2611 + c2632;
-            let c2635: T = c2339 + c60 * c2611;
-            let c2638: T = c2632 + (c2342 + c2374 * c2611);
-            let c2640: T = c2344 + c140 * c2611;
-            let c2645: T = self.jac[10][5]
-                + (c2349 + c2377 * c2611 + T::constant(0.7999999999999999) * c2612);
-            let c2648: T = self.jac[10][6] + (c2352 + c2378 * c2611);
-            let c2651: T = T::constant(0.1) * c2614;
-            let c2652: T = c2356 + c2373 * c2613 + c2651;
-            let c2654: T = c2358 + c60 * c2613;
-            let c2657: T = c2651 + (c2361 + c2374 * c2613);
-            let c2659: T = c2363 + c140 * c2613;
-            let c2664: T = self.jac[10][7]
-                + (c2368 + c2377 * c2613 + T::constant(0.7999999999999999) * c2614);
-            let c2667: T = self.jac[10][8] + (c2371 + c2378 * c2613);
-            let c2668: T = T::constant(0.1) * c2615;
-            let c2669: T = c2373 + c2668;
-            let c2670: T = c2374 + c2668;
-            let c2673: T = self.jac[10][9]
-                + (c2377 + T::constant(0.7999999999999999) * c2615);
-            let c2674: T = c2378 + self.jac[10][10];
-            let c2714: T = self.obs[10][0] - reference.track[10][0];
-            let c2715: T = T::constant(10.0) * c2633;
-            let c2720: T = T::constant(10.0) * c2635;
-            let c2727: T = T::constant(10.0) * c2638;
-            let c2736: T = T::constant(10.0) * c2640;
-            let c2747: T = T::constant(10.0) * c2645;
-            let c2760: T = T::constant(10.0) * c2648;
-            let c2775: T = self.obs[10][1] - reference.track[10][1];
-            let c2776: T = T::constant(10.0) * c2652;
-            let c2781: T = T::constant(10.0) * c2654;
-            let c2788: T = T::constant(10.0) * c2657;
-            let c2797: T = T::constant(10.0) * c2659;
-            let c2808: T = T::constant(10.0) * c2664;
-            let c2821: T = T::constant(10.0) * c2667;
-            let c2836: T = self.obs[10][2] - reference.track[10][2];
-            let c2837: T = T::constant(2.0) * c2669;
-            let c2847: T = T::constant(2.0) * c2670;
-            let c2864: T = T::constant(2.0) * c2673;
-            let c2877: T = T::constant(2.0) * c2674;
-            let c2892: T = self.obs[10][3] - reference.track[10][3];
-            let c2893: T = T::constant(0.2) * c2892;
-            let c2907: T = self.jac[11][0];
-            let c2908: T = self.jac[11][1];
-            let c2909: T = self.jac[11][2];
-            let c2910: T = self.jac[11][3];
-            let c2911: T = self.jac[11][4];
-            let c2928: T = T::constant(0.1) * c2908;
-            let c2929: T = c2633 + c2669 * c2907 + c2928;
-            let c2931: T = c2635 + c60 * c2907;
-            let c2934: T = c2928 + (c2638 + c2670 * c2907);
-            let c2936: T = c2640 + c140 * c2907;
-            let c2941: T = self.jac[11][5]
-                + (c2645 + c2673 * c2907 + T::constant(0.8999999999999999) * c2908);
-            let c2944: T = self.jac[11][6] + (c2648 + c2674 * c2907);
-            let c2947: T = T::constant(0.1) * c2910;
-            let c2948: T = c2652 + c2669 * c2909 + c2947;
-            let c2950: T = c2654 + c60 * c2909;
-            let c2953: T = c2947 + (c2657 + c2670 * c2909);
-            let c2955: T = c2659 + c140 * c2909;
-            let c2960: T = self.jac[11][7]
-                + (c2664 + c2673 * c2909 + T::constant(0.8999999999999999) * c2910);
-            let c2963: T = self.jac[11][8] + (c2667 + c2674 * c2909);
-            let c2964: T = T::constant(0.1) * c2911;
-            let c2965: T = c2669 + c2964;
-            let c2966: T = c2670 + c2964;
-            let c2969: T = self.jac[11][9]
-                + (c2673 + T::constant(0.8999999999999999) * c2911);
-            let c2970: T = c2674 + self.jac[11][10];
-            let c3010: T = self.obs[11][0] - reference.track[11][0];
-            let c3011: T = T::constant(10.0) * c2929;
-            let c3016: T = T::constant(10.0) * c2931;
-            let c3023: T = T::constant(10.0) * c2934;
-            let c3032: T = T::constant(10.0) * c2936;
-            let c3043: T = T::constant(10.0) * c2941;
-            let c3056: T = T::constant(10.0) * c2944;
-            let c3071: T = self.obs[11][1] - reference.track[11][1];
-            let c3072: T = T::constant(10.0) * c2948;
-            let c3077: T = T::constant(10.0) * c2950;
-            let c3084: T = T::constant(10.0) * c2953;
-            let c3093: T = T::constant(10.0) * c2955;
-            let c3104: T = T::constant(10.0) * c2960;
-            let c3117: T = T::constant(10.0) * c2963;
-            let c3132: T = self.obs[11][2] - reference.track[11][2];
-            let c3133: T = T::constant(2.0) * c2965;
-            let c3143: T = T::constant(2.0) * c2966;
-            let c3160: T = T::constant(2.0) * c2969;
-            let c3173: T = T::constant(2.0) * c2970;
-            let c3188: T = self.obs[11][3] - reference.track[11][3];
-            let c3189: T = T::constant(0.2) * c3188;
-            let c3203: T = self.jac[12][0];
-            let c3204: T = self.jac[12][1];
-            let c3205: T = self.jac[12][2];
-            let c3206: T = self.jac[12][3];
-            let c3207: T = self.jac[12][4];
-            let c3224: T = T::constant(0.1) * c3204;
-            let c3225: T = c2929 + c2965 * c3203 + c3224;
-            let c3227: T = c2931 + c60 * c3203;
-            let c3230: T = c3224 + (c2934 + c2966 * c3203);
-            let c3232: T = c2936 + c140 * c3203;
-            let c3237: T = self.jac[12][5]
-                + (c2941 + c2969 * c3203 + T::constant(0.9999999999999999) * c3204);
-            let c3240: T = self.jac[12][6] + (c2944 + c2970 * c3203);
-            let c3243: T = T::constant(0.1) * c3206;
-            let c3244: T = c2948 + c2965 * c3205 + c3243;
-            let c3246: T = c2950 + c60 * c3205;
-            let c3249: T = c3243 + (c2953 + c2966 * c3205);
-            let c3251: T = c2955 + c140 * c3205;
-            let c3256: T = self.jac[12][7]
-                + (c2960 + c2969 * c3205 + T::constant(0.9999999999999999) * c3206);
-            let c3259: T = self.jac[12][8] + (c2963 + c2970 * c3205);
-            let c3260: T = T::constant(0.1) * c3207;
-            let c3261: T = c2965 + c3260;
-            let c3262: T = c2966 + c3260;
-            let c3265: T = self.jac[12][9]
-                + (c2969 + T::constant(0.9999999999999999) * c3207);
-            let c3266: T = c2970 + self.jac[12][10];
-            let c3306: T = self.obs[12][0] - reference.track[12][0];
-            let c3307: T = T::constant(10.0) * c3225;
-            let c3312: T = T::constant(10.0) * c3227;
-            let c3319: T = T::constant(10.0) * c3230;
-            let c3328: T = T::constant(10.0) * c3232;
-            let c3339: T = T::constant(10.0) * c3237;
-            let c3352: T = T::constant(10.0) * c3240;
-            let c3367: T = self.obs[12][1] - reference.track[12][1];
-            let c3368: T = T::constant(10.0) * c3244;
-            let c3373: T = T::constant(10.0) * c3246;
-            let c3380: T = T::constant(10.0) * c3249;
-            let c3389: T = T::constant(10.0) * c3251;
-            let c3400: T = T::constant(10.0) * c3256;
-            let c3413: T = T::constant(10.0) * c3259;
-            let c3428: T = self.obs[12][2] - reference.track[12][2];
-            let c3429: T = T::constant(2.0) * c3261;
-            let c3439: T = T::constant(2.0) * c3262;
-            let c3456: T = T::constant(2.0) * c3265;
-            let c3469: T = T::constant(2.0) * c3266;
-            let c3484: T = self.obs[12][3] - reference.track[12][3];
-            let c3485: T = T::constant(0.2) * c3484;
-            let c3499: T = self.jac[13][0];
-            let c3500: T = self.jac[13][1];
-            let c3501: T = self.jac[13][2];
-            let c3502: T = self.jac[13][3];
-            let c3503: T = self.jac[13][4];
-            let c3520: T = T::constant(0.1) * c3500;
-            let c3521: T = c3225 + c3261 * c3499 + c3520;
-            let c3523: T = c3227 + c60 * c3499;
-            let c3526: T = c3520 + (c3230 + c3262 * c3499);
-            let c3528: T = c3232 + c140 * c3499;
-            let c3533: T = self.jac[13][5]
-                + (c3237 + c3265 * c3499 + T::constant(1.0999999999999999) * c3500);
-            let c3536: T = self.jac[13][6] + (c3240 + c3266 * c3499);
-            let c3539: T = T::constant(0.1) * c3502;
-            let c3540: T = c3244 + c3261 * c3501 + c3539;
-            let c3542: T = c3246 + c60 * c3501;
-            let c3545: T = c3539 + (c3249 + c3262 * c3501);
-            let c3547: T = c3251 + c140 * c3501;
-            let c3552: T = self.jac[13][7]
-                + (c3256 + c3265 * c3501 + T::constant(1.0999999999999999) * c3502);
-            let c3555: T = self.jac[13][8] + (c3259 + c3266 * c3501);
-            let c3556: T = T::constant(0.1) * c3503;
-            let c3557: T = c3261 + c3556;
-            let c3558: T = c3262 + c3556;
-            let c3561: T = self.jac[13][9]
-                + (c3265 + T::constant(1.0999999999999999) * c3503);
-            let c3562: T = c3266 + self.jac[13][10];
-            let c3601: T = self.obs[13][0] - reference.track[13][0];
-            let c3602: T = T::constant(10.0) * c3521;
-            let c3607: T = T::constant(10.0) * c3523;
-            let c3614: T = T::constant(10.0) * c3526;
-            let c3623: T = T::constant(10.0) * c3528;
-            let c3634: T = T::constant(10.0) * c3533;
-            let c3647: T = T::constant(10.0) * c3536;
-            let c3662: T = self.obs[13][1] - reference.track[13][1];
-            let c3663: T = T::constant(10.0) * c3540;
-            let c3668: T = T::constant(10.0) * c3542;
-            let c3675: T = T::constant(10.0) * c3545;
-            let c3684: T = T::constant(10.0) * c3547;
-            let c3695: T = T::constant(10.0) * c3552;
-            let c3708: T = T::constant(10.0) * c3555;
-            let c3723: T = self.obs[13][2] - reference.track[13][2];
-            let c3724: T = T::constant(2.0) * c3557;
-            let c3734: T = T::constant(2.0) * c3558;
-            let c3751: T = T::constant(2.0) * c3561;
-            let c3764: T = T::constant(2.0) * c3562;
-            let c3779: T = self.obs[13][3] - reference.track[13][3];
-            let c3780: T = T::constant(0.2) * c3779;
-            let c3794: T = self.jac[14][0];
-            let c3795: T = self.jac[14][1];
-            let c3796: T = self.jac[14][2];
-            let c3797: T = self.jac[14][3];
-            let c3798: T = self.jac[14][4];
-            let c3815: T = T::constant(0.1) * c3795;
-            let c3816: T = c3521 + c3557 * c3794 + c3815;
-            let c3818: T = c3523 + c60 * c3794;
-            let c3821: T = c3815 + (c3526 + c3558 * c3794);
-            let c3823: T = c3528 + c140 * c3794;
-            let c3828: T = self.jac[14][5]
-                + (c3533 + c3561 * c3794 + T::constant(1.2) * c3795);
-            let c3831: T = self.jac[14][6] + (c3536 + c3562 * c3794);
-            let c3834: T = T::constant(0.1) * c3797;
-            let c3835: T = c3540 + c3557 * c3796 + c3834;
-            let c3837: T = c3542 + c60 * c3796;
-            let c3840: T = c3834 + (c3545 + c3558 * c3796);
-            let c3842: T = c3547 + c140 * c3796;
-            let c3847: T = self.jac[14][7]
-                + (c3552 + c3561 * c3796 + T::constant(1.2) * c3797);
-            let c3850: T = self.jac[14][8] + (c3555 + c3562 * c3796);
-            let c3851: T = T::constant(0.1) * c3798;
-            let c3852: T = c3557 + c3851;
-            let c3853: T = c3558 + c3851;
-            let c3856: T = self.jac[14][9] + (c3561 + T::constant(1.2) * c3798);
-            let c3857: T = c3562 + self.jac[14][10];
-            let c3897: T = self.obs[14][0] - reference.track[14][0];
-            let c3898: T = T::constant(10.0) * c3816;
-            let c3903: T = T::constant(10.0) * c3818;
-            let c3910: T = T::constant(10.0) * c3821;
-            let c3919: T = T::constant(10.0) * c3823;
-            let c3930: T = T::constant(10.0) * c3828;
-            let c3943: T = T::constant(10.0) * c3831;
-            let c3958: T = self.obs[14][1] - reference.track[14][1];
-            let c3959: T = T::constant(10.0) * c3835;
-            let c3964: T = T::constant(10.0) * c3837;
-            let c3971: T = T::constant(10.0) * c3840;
-            let c3980: T = T::constant(10.0) * c3842;
-            let c3991: T = T::constant(10.0) * c3847;
-            let c4004: T = T::constant(10.0) * c3850;
-            let c4019: T = self.obs[14][2] - reference.track[14][2];
-            let c4020: T = T::constant(2.0) * c3852;
-            let c4026: T = uprev[1] * T::constant(-0.2) - c7 + c1 * T::constant(1.4)
-                + c29 + c84 * c91 + c97 * c103 + c110 * c117 + c189 * c195 + c219 * c225
-                + c117 * c252 + c372 * c378 + c426 * c432 + c117 * c487 + c653 * c659
-                + c714 * c720 + c117 * c775 + c948 * c954 + c1009 * c1015 + c117 * c1070
-                + c1241 * c1247 + c1302 * c1308 + c117 * c1363 + c1536 * c1542
-                + c1597 * c1603 + c117 * c1658 + c1828 * c1834 + c1889 * c1895
-                + c117 * c1950 + c2123 * c2129 + c2184 * c2190 + c117 * c2245
-                + c2418 * c2424 + c2479 * c2485 + c117 * c2540 + c2714 * c2720
-                + c2775 * c2781 + c117 * c2836 + c3010 * c3016 + c3071 * c3077
-                + c117 * c3132 + c3306 * c3312 + c3367 * c3373 + c117 * c3428
-                + c3601 * c3607 + c3662 * c3668 + c117 * c3723 + c3897 * c3903
-                + c3958 * c3964 + c117 * c4019;
-            let c4028: T = c55 * c91 + c57 * c103 + c59 * c117 + c152 * c195
-                + c158 * c225 + c117 * c162 + c312 * c378 + c323 * c432 + c117 * c332
-                + c576 * c659 + c594 * c720 + c117 * c610 + c867 * c954 + c886 * c1015
-                + c117 * c903 + c1162 * c1247 + c1181 * c1308 + c117 * c1198
-                + c1455 * c1542 + c1474 * c1603 + c117 * c1491 + c1747 * c1834
-                + c1766 * c1895 + c117 * c1783 + c2042 * c2129 + c2061 * c2190
-                + c117 * c2078 + c2337 * c2424 + c2356 * c2485 + c117 * c2373
-                + c2633 * c2720 + c2652 * c2781 + c117 * c2669 + c2929 * c3016
-                + c2948 * c3077 + c117 * c2965 + c3225 * c3312 + c3244 * c3373
-                + c117 * c3261 + c3521 * c3607 + c3540 * c3668 + c117 * c3557
-                + c3816 * c3903 + c3835 * c3964 + c117 * c3852;
-            let c4029: T = c122
-                + (c122
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for BicycleKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 16usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 11usize]; 15usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 15usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 6usize, 2usize>
+    for BicycleKernels<T> {
+        type State = BicycleState<T>;
+        type Reference = BicycleReference<T>;
+        type Params = BicycleParams<T>;
+        type States = [[T; 4usize]; 15usize];
+        const LINEARIZATION_OPERATIONS: usize = Bicycle::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = Bicycle::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = Bicycle::OBJECTIVE_OPERATIONS;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 2usize>) {
+            for j in 1..3usize {
+                let r = 0usize + (j - 1) * 1usize + 0usize;
+                qp.a[r][j * 2usize + 1usize] = <T as ::mpc_runtime::Real>::ONE;
+                qp.a[r][(j - 1) * 2usize + 1usize] = -<T as ::mpc_runtime::Real>::ONE;
+            }
+        }
+        fn check(
+            state: &BicycleState<T>,
+            reference: &BicycleReference<T>,
+            params: &BicycleParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 2usize]; 3usize],
+            state: &BicycleState<T>,
+            reference: &BicycleReference<T>,
+            params: &BicycleParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..15usize {
+                let u = moves[k.min(2usize)];
+                let (next, jac) = Bicycle::linearize(&self.xbar[k], &u, &p);
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+                let (obs, obs_jac) = Bicycle::observe(&next, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(5.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(5.0) * e * e;
+                let e = obs[2usize] - reference.track[k][2usize];
+                cost += T::constant(1.0) * e * e;
+                let e = obs[3usize] - reference.track[k][3usize];
+                cost += T::constant(1.0) * e * e;
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.1) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.5) * e * e + T::constant(0.1) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 2usize>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &BicycleReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c0: T = moves[0][0];
+                let c1: T = moves[0][1];
+                let c2: T = moves[1][0];
+                let c3: T = moves[1][1];
+                let c4: T = moves[2][0];
+                let c5: T = moves[2][1];
+                let c7: T = uref[1];
+                let c13: T = uref[0] * T::constant(-0.2);
+                let c25: T = c2 * T::constant(-0.2);
+                let c29: T = c3 * T::constant(-0.2);
+                let c55: T = self.jac[0][5];
+                let c56: T = self.jac[0][6];
+                let c57: T = self.jac[0][7];
+                let c58: T = self.jac[0][8];
+                let c59: T = self.jac[0][9];
+                let c60: T = self.jac[0][10];
+                let c84: T = self.obs[0][0] - reference.track[0][0];
+                let c86: T = c55 * T::constant(10.0);
+                let c91: T = c56 * T::constant(10.0);
+                let c97: T = self.obs[0][1] - reference.track[0][1];
+                let c98: T = c57 * T::constant(10.0);
+                let c103: T = c58 * T::constant(10.0);
+                let c110: T = self.obs[0][2] - reference.track[0][2];
+                let c112: T = c59 * T::constant(2.0);
+                let c117: T = c60 * T::constant(2.0);
+                let c122: T = c60 * c117;
+                let c130: T = self.jac[1][0];
+                let c132: T = self.jac[1][2];
+                let c135: T = self.jac[1][5];
+                let c136: T = self.jac[1][6];
+                let c137: T = self.jac[1][7];
+                let c138: T = self.jac[1][8];
+                let c139: T = self.jac[1][9];
+                let c140: T = self.jac[1][10];
+                let c152: T = c55 + c59 * c130 + T::constant(0.1) * self.jac[1][1];
+                let c154: T = c56 + c60 * c130;
+                let c158: T = c57 + c59 * c132 + T::constant(0.1) * self.jac[1][3];
+                let c160: T = c58 + c60 * c132;
+                let c162: T = c59 + T::constant(0.1) * self.jac[1][4];
+                let c189: T = self.obs[1][0] - reference.track[1][0];
+                let c190: T = T::constant(10.0) * c152;
+                let c195: T = T::constant(10.0) * c154;
+                let c202: T = T::constant(10.0) * c135;
+                let c210: T = T::constant(10.0) * c136;
+                let c219: T = self.obs[1][1] - reference.track[1][1];
+                let c220: T = T::constant(10.0) * c158;
+                let c225: T = T::constant(10.0) * c160;
+                let c232: T = T::constant(10.0) * c137;
+                let c241: T = T::constant(10.0) * c138;
+                let c252: T = self.obs[1][2] - reference.track[1][2];
+                let c253: T = T::constant(2.0) * c162;
+                let c263: T = T::constant(2.0) * c139;
+                let c272: T = T::constant(2.0) * c140;
+                let c277: T = c60 * c272;
+                let c281: T = c140 * c272;
+                let c284: T = T::constant(0.2)
+                    * (self.obs[1][3] - reference.track[1][3]);
+                let c290: T = self.jac[2][0];
+                let c292: T = self.jac[2][2];
+                let c295: T = self.jac[2][5];
+                let c296: T = self.jac[2][6];
+                let c297: T = self.jac[2][7];
+                let c298: T = self.jac[2][8];
+                let c299: T = self.jac[2][9];
+                let c300: T = self.jac[2][10];
+                let c311: T = T::constant(0.1) * self.jac[2][1];
+                let c312: T = c152 + c162 * c290 + c311;
+                let c314: T = c154 + c60 * c290;
+                let c317: T = c311 + (c135 + c139 * c290);
+                let c319: T = c136 + c140 * c290;
+                let c322: T = T::constant(0.1) * self.jac[2][3];
+                let c323: T = c158 + c162 * c292 + c322;
+                let c325: T = c160 + c60 * c292;
+                let c328: T = c322 + (c137 + c139 * c292);
+                let c330: T = c138 + c140 * c292;
+                let c331: T = T::constant(0.1) * self.jac[2][4];
+                let c332: T = c162 + c331;
+                let c333: T = c139 + c331;
+                let c372: T = self.obs[2][0] - reference.track[2][0];
+                let c373: T = T::constant(10.0) * c312;
+                let c378: T = T::constant(10.0) * c314;
+                let c385: T = T::constant(10.0) * c317;
+                let c394: T = T::constant(10.0) * c319;
+                let c405: T = T::constant(10.0) * c295;
+                let c415: T = T::constant(10.0) * c296;
+                let c426: T = self.obs[2][1] - reference.track[2][1];
+                let c427: T = T::constant(10.0) * c323;
+                let c432: T = T::constant(10.0) * c325;
+                let c439: T = T::constant(10.0) * c328;
+                let c448: T = T::constant(10.0) * c330;
+                let c459: T = T::constant(10.0) * c297;
+                let c472: T = T::constant(10.0) * c298;
+                let c487: T = self.obs[2][2] - reference.track[2][2];
+                let c488: T = T::constant(2.0) * c332;
+                let c498: T = T::constant(2.0) * c333;
+                let c515: T = T::constant(2.0) * c299;
+                let c528: T = T::constant(2.0) * c300;
+                let c544: T = T::constant(0.2)
+                    * (self.obs[2][3] - reference.track[2][3]);
+                let c554: T = self.jac[3][0];
+                let c556: T = self.jac[3][2];
+                let c575: T = T::constant(0.1) * self.jac[3][1];
+                let c576: T = c312 + c332 * c554 + c575;
+                let c578: T = c314 + c60 * c554;
+                let c581: T = c575 + (c317 + c333 * c554);
+                let c583: T = c319 + c140 * c554;
+                let c587: T = self.jac[3][5] + (c575 + (c295 + c299 * c554));
+                let c590: T = self.jac[3][6] + (c296 + c300 * c554);
+                let c593: T = T::constant(0.1) * self.jac[3][3];
+                let c594: T = c323 + c332 * c556 + c593;
+                let c596: T = c325 + c60 * c556;
+                let c599: T = c593 + (c328 + c333 * c556);
+                let c601: T = c330 + c140 * c556;
+                let c605: T = self.jac[3][7] + (c593 + (c297 + c299 * c556));
+                let c608: T = self.jac[3][8] + (c298 + c300 * c556);
+                let c609: T = T::constant(0.1) * self.jac[3][4];
+                let c610: T = c332 + c609;
+                let c611: T = c333 + c609;
+                let c613: T = self.jac[3][9] + (c299 + c609);
+                let c614: T = c300 + self.jac[3][10];
+                let c653: T = self.obs[3][0] - reference.track[3][0];
+                let c654: T = T::constant(10.0) * c576;
+                let c659: T = T::constant(10.0) * c578;
+                let c666: T = T::constant(10.0) * c581;
+                let c675: T = T::constant(10.0) * c583;
+                let c686: T = T::constant(10.0) * c587;
+                let c699: T = T::constant(10.0) * c590;
+                let c714: T = self.obs[3][1] - reference.track[3][1];
+                let c715: T = T::constant(10.0) * c594;
+                let c720: T = T::constant(10.0) * c596;
+                let c727: T = T::constant(10.0) * c599;
+                let c736: T = T::constant(10.0) * c601;
+                let c747: T = T::constant(10.0) * c605;
+                let c760: T = T::constant(10.0) * c608;
+                let c775: T = self.obs[3][2] - reference.track[3][2];
+                let c776: T = T::constant(2.0) * c610;
+                let c786: T = T::constant(2.0) * c611;
+                let c803: T = T::constant(2.0) * c613;
+                let c816: T = T::constant(2.0) * c614;
+                let c831: T = self.obs[3][3] - reference.track[3][3];
+                let c832: T = T::constant(0.2) * c831;
+                let c845: T = self.jac[4][0];
+                let c846: T = self.jac[4][1];
+                let c847: T = self.jac[4][2];
+                let c848: T = self.jac[4][3];
+                let c849: T = self.jac[4][4];
+                let c866: T = T::constant(0.1) * c846;
+                let c867: T = c576 + c610 * c845 + c866;
+                let c869: T = c578 + c60 * c845;
+                let c872: T = c866 + (c581 + c611 * c845);
+                let c874: T = c583 + c140 * c845;
+                let c879: T = self.jac[4][5]
+                    + (c587 + c613 * c845 + T::constant(0.2) * c846);
+                let c882: T = self.jac[4][6] + (c590 + c614 * c845);
+                let c885: T = T::constant(0.1) * c848;
+                let c886: T = c594 + c610 * c847 + c885;
+                let c888: T = c596 + c60 * c847;
+                let c891: T = c885 + (c599 + c611 * c847);
+                let c893: T = c601 + c140 * c847;
+                let c898: T = self.jac[4][7]
+                    + (c605 + c613 * c847 + T::constant(0.2) * c848);
+                let c901: T = self.jac[4][8] + (c608 + c614 * c847);
+                let c902: T = T::constant(0.1) * c849;
+                let c903: T = c610 + c902;
+                let c904: T = c611 + c902;
+                let c907: T = self.jac[4][9] + (c613 + T::constant(0.2) * c849);
+                let c908: T = c614 + self.jac[4][10];
+                let c948: T = self.obs[4][0] - reference.track[4][0];
+                let c949: T = T::constant(10.0) * c867;
+                let c954: T = T::constant(10.0) * c869;
+                let c961: T = T::constant(10.0) * c872;
+                let c970: T = T::constant(10.0) * c874;
+                let c981: T = T::constant(10.0) * c879;
+                let c994: T = T::constant(10.0) * c882;
+                let c1009: T = self.obs[4][1] - reference.track[4][1];
+                let c1010: T = T::constant(10.0) * c886;
+                let c1015: T = T::constant(10.0) * c888;
+                let c1022: T = T::constant(10.0) * c891;
+                let c1031: T = T::constant(10.0) * c893;
+                let c1042: T = T::constant(10.0) * c898;
+                let c1055: T = T::constant(10.0) * c901;
+                let c1070: T = self.obs[4][2] - reference.track[4][2];
+                let c1071: T = T::constant(2.0) * c903;
+                let c1081: T = T::constant(2.0) * c904;
+                let c1098: T = T::constant(2.0) * c907;
+                let c1111: T = T::constant(2.0) * c908;
+                let c1126: T = self.obs[4][3] - reference.track[4][3];
+                let c1127: T = T::constant(0.2) * c1126;
+                let c1140: T = self.jac[5][0];
+                let c1141: T = self.jac[5][1];
+                let c1142: T = self.jac[5][2];
+                let c1143: T = self.jac[5][3];
+                let c1144: T = self.jac[5][4];
+                let c1161: T = T::constant(0.1) * c1141;
+                let c1162: T = c867 + c903 * c1140 + c1161;
+                let c1164: T = c869 + c60 * c1140;
+                let c1167: T = c1161 + (c872 + c904 * c1140);
+                let c1169: T = c874 + c140 * c1140;
+                let c1174: T = self.jac[5][5]
+                    + (c879 + c907 * c1140 + T::constant(0.30000000000000004) * c1141);
+                let c1177: T = self.jac[5][6] + (c882 + c908 * c1140);
+                let c1180: T = T::constant(0.1) * c1143;
+                let c1181: T = c886 + c903 * c1142 + c1180;
+                let c1183: T = c888 + c60 * c1142;
+                let c1186: T = c1180 + (c891 + c904 * c1142);
+                let c1188: T = c893 + c140 * c1142;
+                let c1193: T = self.jac[5][7]
+                    + (c898 + c907 * c1142 + T::constant(0.30000000000000004) * c1143);
+                let c1196: T = self.jac[5][8] + (c901 + c908 * c1142);
+                let c1197: T = T::constant(0.1) * c1144;
+                let c1198: T = c903 + c1197;
+                let c1199: T = c904 + c1197;
+                let c1202: T = self.jac[5][9]
+                    + (c907 + T::constant(0.30000000000000004) * c1144);
+                let c1203: T = c908 + self.jac[5][10];
+                let c1241: T = self.obs[5][0] - reference.track[5][0];
+                let c1242: T = T::constant(10.0) * c1162;
+                let c1247: T = T::constant(10.0) * c1164;
+                let c1254: T = T::constant(10.0) * c1167;
+                let c1263: T = T::constant(10.0) * c1169;
+                let c1274: T = T::constant(10.0) * c1174;
+                let c1287: T = T::constant(10.0) * c1177;
+                let c1302: T = self.obs[5][1] - reference.track[5][1];
+                let c1303: T = T::constant(10.0) * c1181;
+                let c1308: T = T::constant(10.0) * c1183;
+                let c1315: T = T::constant(10.0) * c1186;
+                let c1324: T = T::constant(10.0) * c1188;
+                let c1335: T = T::constant(10.0) * c1193;
+                let c1348: T = T::constant(10.0) * c1196;
+                let c1363: T = self.obs[5][2] - reference.track[5][2];
+                let c1364: T = T::constant(2.0) * c1198;
+                let c1374: T = T::constant(2.0) * c1199;
+                let c1391: T = T::constant(2.0) * c1202;
+                let c1404: T = T::constant(2.0) * c1203;
+                let c1419: T = self.obs[5][3] - reference.track[5][3];
+                let c1420: T = T::constant(0.2) * c1419;
+                let c1433: T = self.jac[6][0];
+                let c1434: T = self.jac[6][1];
+                let c1435: T = self.jac[6][2];
+                let c1436: T = self.jac[6][3];
+                let c1437: T = self.jac[6][4];
+                let c1454: T = T::constant(0.1) * c1434;
+                let c1455: T = c1162 + c1198 * c1433 + c1454;
+                let c1457: T = c1164 + c60 * c1433;
+                let c1460: T = c1454 + (c1167 + c1199 * c1433);
+                let c1462: T = c1169 + c140 * c1433;
+                let c1467: T = self.jac[6][5]
+                    + (c1174 + c1202 * c1433 + T::constant(0.4) * c1434);
+                let c1470: T = self.jac[6][6] + (c1177 + c1203 * c1433);
+                let c1473: T = T::constant(0.1) * c1436;
+                let c1474: T = c1181 + c1198 * c1435 + c1473;
+                let c1476: T = c1183 + c60 * c1435;
+                let c1479: T = c1473 + (c1186 + c1199 * c1435);
+                let c1481: T = c1188 + c140 * c1435;
+                let c1486: T = self.jac[6][7]
+                    + (c1193 + c1202 * c1435 + T::constant(0.4) * c1436);
+                let c1489: T = self.jac[6][8] + (c1196 + c1203 * c1435);
+                let c1490: T = T::constant(0.1) * c1437;
+                let c1491: T = c1198 + c1490;
+                let c1492: T = c1199 + c1490;
+                let c1495: T = self.jac[6][9] + (c1202 + T::constant(0.4) * c1437);
+                let c1496: T = c1203 + self.jac[6][10];
+                let c1536: T = self.obs[6][0] - reference.track[6][0];
+                let c1537: T = T::constant(10.0) * c1455;
+                let c1542: T = T::constant(10.0) * c1457;
+                let c1549: T = T::constant(10.0) * c1460;
+                let c1558: T = T::constant(10.0) * c1462;
+                let c1569: T = T::constant(10.0) * c1467;
+                let c1582: T = T::constant(10.0) * c1470;
+                let c1597: T = self.obs[6][1] - reference.track[6][1];
+                let c1598: T = T::constant(10.0) * c1474;
+                let c1603: T = T::constant(10.0) * c1476;
+                let c1610: T = T::constant(10.0) * c1479;
+                let c1619: T = T::constant(10.0) * c1481;
+                let c1630: T = T::constant(10.0) * c1486;
+                let c1643: T = T::constant(10.0) * c1489;
+                let c1658: T = self.obs[6][2] - reference.track[6][2];
+                let c1659: T = T::constant(2.0) * c1491;
+                let c1669: T = T::constant(2.0) * c1492;
+                let c1686: T = T::constant(2.0) * c1495;
+                let c1699: T = T::constant(2.0) * c1496;
+                let c1714: T = self.obs[6][3] - reference.track[6][3];
+                let c1715: T = T::constant(0.2) * c1714;
+                let c1725: T = self.jac[7][0];
+                let c1726: T = self.jac[7][1];
+                let c1727: T = self.jac[7][2];
+                let c1728: T = self.jac[7][3];
+                let c1729: T = self.jac[7][4];
+                let c1746: T = T::constant(0.1) * c1726;
+                let c1747: T = c1455 + c1491 * c1725 + c1746;
+                let c1749: T = c1457 + c60 * c1725;
+                let c1752: T = c1746 + (c1460 + c1492 * c1725);
+                let c1754: T = c1462 + c140 * c1725;
+                let c1759: T = self.jac[7][5]
+                    + (c1467 + c1495 * c1725 + T::constant(0.5) * c1726);
+                let c1762: T = self.jac[7][6] + (c1470 + c1496 * c1725);
+                let c1765: T = T::constant(0.1) * c1728;
+                let c1766: T = c1474 + c1491 * c1727 + c1765;
+                let c1768: T = c1476 + c60 * c1727;
+                let c1771: T = c1765 + (c1479 + c1492 * c1727);
+                let c1773: T = c1481 + c140 * c1727;
+                let c1778: T = self.jac[7][7]
+                    + (c1486 + c1495 * c1727 + T::constant(0.5) * c1728);
+                let c1781: T = self.jac[7][8] + (c1489 + c1496 * c1727);
+                let c1782: T = T::constant(0.1) * c1729;
+                let c1783: T = c1491 + c1782;
+                let c1784: T = c1492 + c1782;
+                let c1787: T = self.jac[7][9] + (c1495 + T::constant(0.5) * c1729);
+                let c1788: T = c1496 + self.jac[7][10];
+                let c1828: T = self.obs[7][0] - reference.track[7][0];
+                let c1829: T = T::constant(10.0) * c1747;
+                let c1834: T = T::constant(10.0) * c1749;
+                let c1841: T = T::constant(10.0) * c1752;
+                let c1850: T = T::constant(10.0) * c1754;
+                let c1861: T = T::constant(10.0) * c1759;
+                let c1874: T = T::constant(10.0) * c1762;
+                let c1889: T = self.obs[7][1] - reference.track[7][1];
+                let c1890: T = T::constant(10.0) * c1766;
+                let c1895: T = T::constant(10.0) * c1768;
+                let c1902: T = T::constant(10.0) * c1771;
+                let c1911: T = T::constant(10.0) * c1773;
+                let c1922: T = T::constant(10.0) * c1778;
+                let c1935: T = T::constant(10.0) * c1781;
+                let c1950: T = self.obs[7][2] - reference.track[7][2];
+                let c1951: T = T::constant(2.0) * c1783;
+                let c1961: T = T::constant(2.0) * c1784;
+                let c1978: T = T::constant(2.0) * c1787;
+                let c1991: T = T::constant(2.0) * c1788;
+                let c2006: T = self.obs[7][3] - reference.track[7][3];
+                let c2007: T = T::constant(0.2) * c2006;
+                let c2020: T = self.jac[8][0];
+                let c2021: T = self.jac[8][1];
+                let c2022: T = self.jac[8][2];
+                let c2023: T = self.jac[8][3];
+                let c2024: T = self.jac[8][4];
+                let c2041: T = T::constant(0.1) * c2021;
+                let c2042: T = c1747 + c1783 * c2020 + c2041;
+                let c2044: T = c1749 + c60 * c2020;
+                let c2047: T = c2041 + (c1752 + c1784 * c2020);
+                let c2049: T = c1754 + c140 * c2020;
+                let c2054: T = self.jac[8][5]
+                    + (c1759 + c1787 * c2020 + T::constant(0.6) * c2021);
+                let c2057: T = self.jac[8][6] + (c1762 + c1788 * c2020);
+                let c2060: T = T::constant(0.1) * c2023;
+                let c2061: T = c1766 + c1783 * c2022 + c2060;
+                let c2063: T = c1768 + c60 * c2022;
+                let c2066: T = c2060 + (c1771 + c1784 * c2022);
+                let c2068: T = c1773 + c140 * c2022;
+                let c2073: T = self.jac[8][7]
+                    + (c1778 + c1787 * c2022 + T::constant(0.6) * c2023);
+                let c2076: T = self.jac[8][8] + (c1781 + c1788 * c2022);
+                let c2077: T = T::constant(0.1) * c2024;
+                let c2078: T = c1783 + c2077;
+                let c2079: T = c1784 + c2077;
+                let c2082: T = self.jac[8][9] + (c1787 + T::constant(0.6) * c2024);
+                let c2083: T = c1788 + self.jac[8][10];
+                let c2123: T = self.obs[8][0] - reference.track[8][0];
+                let c2124: T = T::constant(10.0) * c2042;
+                let c2129: T = T::constant(10.0) * c2044;
+                let c2136: T = T::constant(10.0) * c2047;
+                let c2145: T = T::constant(10.0) * c2049;
+                let c2156: T = T::constant(10.0) * c2054;
+                let c2169: T = T::constant(10.0) * c2057;
+                let c2184: T = self.obs[8][1] - reference.track[8][1];
+                let c2185: T = T::constant(10.0) * c2061;
+                let c2190: T = T::constant(10.0) * c2063;
+                let c2197: T = T::constant(10.0) * c2066;
+                let c2206: T = T::constant(10.0) * c2068;
+                let c2217: T = T::constant(10.0) * c2073;
+                let c2230: T = T::constant(10.0) * c2076;
+                let c2245: T = self.obs[8][2] - reference.track[8][2];
+                let c2246: T = T::constant(2.0) * c2078;
+                let c2256: T = T::constant(2.0) * c2079;
+                let c2273: T = T::constant(2.0) * c2082;
+                let c2286: T = T::constant(2.0) * c2083;
+                let c2301: T = self.obs[8][3] - reference.track[8][3];
+                let c2302: T = T::constant(0.2) * c2301;
+                let c2315: T = self.jac[9][0];
+                let c2316: T = self.jac[9][1];
+                let c2317: T = self.jac[9][2];
+                let c2318: T = self.jac[9][3];
+                let c2319: T = self.jac[9][4];
+                let c2336: T = T::constant(0.1) * c2316;
+                let c2337: T = c2042 + c2078 * c2315 + c2336;
+                let c2339: T = c2044 + c60 * c2315;
+                let c2342: T = c2336 + (c2047 + c2079 * c2315);
+                let c2344: T = c2049 + c140 * c2315;
+                let c2349: T = self.jac[9][5]
+                    + (c2054 + c2082 * c2315 + T::constant(0.7) * c2316);
+                let c2352: T = self.jac[9][6] + (c2057 + c2083 * c2315);
+                let c2355: T = T::constant(0.1) * c2318;
+                let c2356: T = c2061 + c2078 * c2317 + c2355;
+                let c2358: T = c2063 + c60 * c2317;
+                let c2361: T = c2355 + (c2066 + c2079 * c2317);
+                let c2363: T = c2068 + c140 * c2317;
+                let c2368: T = self.jac[9][7]
+                    + (c2073 + c2082 * c2317 + T::constant(0.7) * c2318);
+                let c2371: T = self.jac[9][8] + (c2076 + c2083 * c2317);
+                let c2372: T = T::constant(0.1) * c2319;
+                let c2373: T = c2078 + c2372;
+                let c2374: T = c2079 + c2372;
+                let c2377: T = self.jac[9][9] + (c2082 + T::constant(0.7) * c2319);
+                let c2378: T = c2083 + self.jac[9][10];
+                let c2418: T = self.obs[9][0] - reference.track[9][0];
+                let c2419: T = T::constant(10.0) * c2337;
+                let c2424: T = T::constant(10.0) * c2339;
+                let c2431: T = T::constant(10.0) * c2342;
+                let c2440: T = T::constant(10.0) * c2344;
+                let c2451: T = T::constant(10.0) * c2349;
+                let c2464: T = T::constant(10.0) * c2352;
+                let c2479: T = self.obs[9][1] - reference.track[9][1];
+                let c2480: T = T::constant(10.0) * c2356;
+                let c2485: T = T::constant(10.0) * c2358;
+                let c2492: T = T::constant(10.0) * c2361;
+                let c2501: T = T::constant(10.0) * c2363;
+                let c2512: T = T::constant(10.0) * c2368;
+                let c2525: T = T::constant(10.0) * c2371;
+                let c2540: T = self.obs[9][2] - reference.track[9][2];
+                let c2541: T = T::constant(2.0) * c2373;
+                let c2551: T = T::constant(2.0) * c2374;
+                let c2568: T = T::constant(2.0) * c2377;
+                let c2581: T = T::constant(2.0) * c2378;
+                let c2596: T = self.obs[9][3] - reference.track[9][3];
+                let c2597: T = T::constant(0.2) * c2596;
+                let c2611: T = self.jac[10][0];
+                let c2612: T = self.jac[10][1];
+                let c2613: T = self.jac[10][2];
+                let c2614: T = self.jac[10][3];
+                let c2615: T = self.jac[10][4];
+                let c2632: T = T::constant(0.1) * c2612;
+                let c2633: T = c2337 + c2373 * c2611 + c2632;
+                let c2635: T = c2339 + c60 * c2611;
+                let c2638: T = c2632 + (c2342 + c2374 * c2611);
+                let c2640: T = c2344 + c140 * c2611;
+                let c2645: T = self.jac[10][5]
+                    + (c2349 + c2377 * c2611 + T::constant(0.7999999999999999) * c2612);
+                let c2648: T = self.jac[10][6] + (c2352 + c2378 * c2611);
+                let c2651: T = T::constant(0.1) * c2614;
+                let c2652: T = c2356 + c2373 * c2613 + c2651;
+                let c2654: T = c2358 + c60 * c2613;
+                let c2657: T = c2651 + (c2361 + c2374 * c2613);
+                let c2659: T = c2363 + c140 * c2613;
+                let c2664: T = self.jac[10][7]
+                    + (c2368 + c2377 * c2613 + T::constant(0.7999999999999999) * c2614);
+                let c2667: T = self.jac[10][8] + (c2371 + c2378 * c2613);
+                let c2668: T = T::constant(0.1) * c2615;
+                let c2669: T = c2373 + c2668;
+                let c2670: T = c2374 + c2668;
+                let c2673: T = self.jac[10][9]
+                    + (c2377 + T::constant(0.7999999999999999) * c2615);
+                let c2674: T = c2378 + self.jac[10][10];
+                let c2714: T = self.obs[10][0] - reference.track[10][0];
+                let c2715: T = T::constant(10.0) * c2633;
+                let c2720: T = T::constant(10.0) * c2635;
+                let c2727: T = T::constant(10.0) * c2638;
+                let c2736: T = T::constant(10.0) * c2640;
+                let c2747: T = T::constant(10.0) * c2645;
+                let c2760: T = T::constant(10.0) * c2648;
+                let c2775: T = self.obs[10][1] - reference.track[10][1];
+                let c2776: T = T::constant(10.0) * c2652;
+                let c2781: T = T::constant(10.0) * c2654;
+                let c2788: T = T::constant(10.0) * c2657;
+                let c2797: T = T::constant(10.0) * c2659;
+                let c2808: T = T::constant(10.0) * c2664;
+                let c2821: T = T::constant(10.0) * c2667;
+                let c2836: T = self.obs[10][2] - reference.track[10][2];
+                let c2837: T = T::constant(2.0) * c2669;
+                let c2847: T = T::constant(2.0) * c2670;
+                let c2864: T = T::constant(2.0) * c2673;
+                let c2877: T = T::constant(2.0) * c2674;
+                let c2892: T = self.obs[10][3] - reference.track[10][3];
+                let c2893: T = T::constant(0.2) * c2892;
+                let c2907: T = self.jac[11][0];
+                let c2908: T = self.jac[11][1];
+                let c2909: T = self.jac[11][2];
+                let c2910: T = self.jac[11][3];
+                let c2911: T = self.jac[11][4];
+                let c2928: T = T::constant(0.1) * c2908;
+                let c2929: T = c2633 + c2669 * c2907 + c2928;
+                let c2931: T = c2635 + c60 * c2907;
+                let c2934: T = c2928 + (c2638 + c2670 * c2907);
+                let c2936: T = c2640 + c140 * c2907;
+                let c2941: T = self.jac[11][5]
+                    + (c2645 + c2673 * c2907 + T::constant(0.8999999999999999) * c2908);
+                let c2944: T = self.jac[11][6] + (c2648 + c2674 * c2907);
+                let c2947: T = T::constant(0.1) * c2910;
+                let c2948: T = c2652 + c2669 * c2909 + c2947;
+                let c2950: T = c2654 + c60 * c2909;
+                let c2953: T = c2947 + (c2657 + c2670 * c2909);
+                let c2955: T = c2659 + c140 * c2909;
+                let c2960: T = self.jac[11][7]
+                    + (c2664 + c2673 * c2909 + T::constant(0.8999999999999999) * c2910);
+                let c2963: T = self.jac[11][8] + (c2667 + c2674 * c2909);
+                let c2964: T = T::constant(0.1) * c2911;
+                let c2965: T = c2669 + c2964;
+                let c2966: T = c2670 + c2964;
+                let c2969: T = self.jac[11][9]
+                    + (c2673 + T::constant(0.8999999999999999) * c2911);
+                let c2970: T = c2674 + self.jac[11][10];
+                let c3010: T = self.obs[11][0] - reference.track[11][0];
+                let c3011: T = T::constant(10.0) * c2929;
+                let c3016: T = T::constant(10.0) * c2931;
+                let c3023: T = T::constant(10.0) * c2934;
+                let c3032: T = T::constant(10.0) * c2936;
+                let c3043: T = T::constant(10.0) * c2941;
+                let c3056: T = T::constant(10.0) * c2944;
+                let c3071: T = self.obs[11][1] - reference.track[11][1];
+                let c3072: T = T::constant(10.0) * c2948;
+                let c3077: T = T::constant(10.0) * c2950;
+                let c3084: T = T::constant(10.0) * c2953;
+                let c3093: T = T::constant(10.0) * c2955;
+                let c3104: T = T::constant(10.0) * c2960;
+                let c3117: T = T::constant(10.0) * c2963;
+                let c3132: T = self.obs[11][2] - reference.track[11][2];
+                let c3133: T = T::constant(2.0) * c2965;
+                let c3143: T = T::constant(2.0) * c2966;
+                let c3160: T = T::constant(2.0) * c2969;
+                let c3173: T = T::constant(2.0) * c2970;
+                let c3188: T = self.obs[11][3] - reference.track[11][3];
+                let c3189: T = T::constant(0.2) * c3188;
+                let c3203: T = self.jac[12][0];
+                let c3204: T = self.jac[12][1];
+                let c3205: T = self.jac[12][2];
+                let c3206: T = self.jac[12][3];
+                let c3207: T = self.jac[12][4];
+                let c3224: T = T::constant(0.1) * c3204;
+                let c3225: T = c2929 + c2965 * c3203 + c3224;
+                let c3227: T = c2931 + c60 * c3203;
+                let c3230: T = c3224 + (c2934 + c2966 * c3203);
+                let c3232: T = c2936 + c140 * c3203;
+                let c3237: T = self.jac[12][5]
+                    + (c2941 + c2969 * c3203 + T::constant(0.9999999999999999) * c3204);
+                let c3240: T = self.jac[12][6] + (c2944 + c2970 * c3203);
+                let c3243: T = T::constant(0.1) * c3206;
+                let c3244: T = c2948 + c2965 * c3205 + c3243;
+                let c3246: T = c2950 + c60 * c3205;
+                let c3249: T = c3243 + (c2953 + c2966 * c3205);
+                let c3251: T = c2955 + c140 * c3205;
+                let c3256: T = self.jac[12][7]
+                    + (c2960 + c2969 * c3205 + T::constant(0.9999999999999999) * c3206);
+                let c3259: T = self.jac[12][8] + (c2963 + c2970 * c3205);
+                let c3260: T = T::constant(0.1) * c3207;
+                let c3261: T = c2965 + c3260;
+                let c3262: T = c2966 + c3260;
+                let c3265: T = self.jac[12][9]
+                    + (c2969 + T::constant(0.9999999999999999) * c3207);
+                let c3266: T = c2970 + self.jac[12][10];
+                let c3306: T = self.obs[12][0] - reference.track[12][0];
+                let c3307: T = T::constant(10.0) * c3225;
+                let c3312: T = T::constant(10.0) * c3227;
+                let c3319: T = T::constant(10.0) * c3230;
+                let c3328: T = T::constant(10.0) * c3232;
+                let c3339: T = T::constant(10.0) * c3237;
+                let c3352: T = T::constant(10.0) * c3240;
+                let c3367: T = self.obs[12][1] - reference.track[12][1];
+                let c3368: T = T::constant(10.0) * c3244;
+                let c3373: T = T::constant(10.0) * c3246;
+                let c3380: T = T::constant(10.0) * c3249;
+                let c3389: T = T::constant(10.0) * c3251;
+                let c3400: T = T::constant(10.0) * c3256;
+                let c3413: T = T::constant(10.0) * c3259;
+                let c3428: T = self.obs[12][2] - reference.track[12][2];
+                let c3429: T = T::constant(2.0) * c3261;
+                let c3439: T = T::constant(2.0) * c3262;
+                let c3456: T = T::constant(2.0) * c3265;
+                let c3469: T = T::constant(2.0) * c3266;
+                let c3484: T = self.obs[12][3] - reference.track[12][3];
+                let c3485: T = T::constant(0.2) * c3484;
+                let c3499: T = self.jac[13][0];
+                let c3500: T = self.jac[13][1];
+                let c3501: T = self.jac[13][2];
+                let c3502: T = self.jac[13][3];
+                let c3503: T = self.jac[13][4];
+                let c3520: T = T::constant(0.1) * c3500;
+                let c3521: T = c3225 + c3261 * c3499 + c3520;
+                let c3523: T = c3227 + c60 * c3499;
+                let c3526: T = c3520 + (c3230 + c3262 * c3499);
+                let c3528: T = c3232 + c140 * c3499;
+                let c3533: T = self.jac[13][5]
+                    + (c3237 + c3265 * c3499 + T::constant(1.0999999999999999) * c3500);
+                let c3536: T = self.jac[13][6] + (c3240 + c3266 * c3499);
+                let c3539: T = T::constant(0.1) * c3502;
+                let c3540: T = c3244 + c3261 * c3501 + c3539;
+                let c3542: T = c3246 + c60 * c3501;
+                let c3545: T = c3539 + (c3249 + c3262 * c3501);
+                let c3547: T = c3251 + c140 * c3501;
+                let c3552: T = self.jac[13][7]
+                    + (c3256 + c3265 * c3501 + T::constant(1.0999999999999999) * c3502);
+                let c3555: T = self.jac[13][8] + (c3259 + c3266 * c3501);
+                let c3556: T = T::constant(0.1) * c3503;
+                let c3557: T = c3261 + c3556;
+                let c3558: T = c3262 + c3556;
+                let c3561: T = self.jac[13][9]
+                    + (c3265 + T::constant(1.0999999999999999) * c3503);
+                let c3562: T = c3266 + self.jac[13][10];
+                let c3601: T = self.obs[13][0] - reference.track[13][0];
+                let c3602: T = T::constant(10.0) * c3521;
+                let c3607: T = T::constant(10.0) * c3523;
+                let c3614: T = T::constant(10.0) * c3526;
+                let c3623: T = T::constant(10.0) * c3528;
+                let c3634: T = T::constant(10.0) * c3533;
+                let c3647: T = T::constant(10.0) * c3536;
+                let c3662: T = self.obs[13][1] - reference.track[13][1];
+                let c3663: T = T::constant(10.0) * c3540;
+                let c3668: T = T::constant(10.0) * c3542;
+                let c3675: T = T::constant(10.0) * c3545;
+                let c3684: T = T::constant(10.0) * c3547;
+                let c3695: T = T::constant(10.0) * c3552;
+                let c3708: T = T::constant(10.0) * c3555;
+                let c3723: T = self.obs[13][2] - reference.track[13][2];
+                let c3724: T = T::constant(2.0) * c3557;
+                let c3734: T = T::constant(2.0) * c3558;
+                let c3751: T = T::constant(2.0) * c3561;
+                let c3764: T = T::constant(2.0) * c3562;
+                let c3779: T = self.obs[13][3] - reference.track[13][3];
+                let c3780: T = T::constant(0.2) * c3779;
+                let c3794: T = self.jac[14][0];
+                let c3795: T = self.jac[14][1];
+                let c3796: T = self.jac[14][2];
+                let c3797: T = self.jac[14][3];
+                let c3798: T = self.jac[14][4];
+                let c3815: T = T::constant(0.1) * c3795;
+                let c3816: T = c3521 + c3557 * c3794 + c3815;
+                let c3818: T = c3523 + c60 * c3794;
+                let c3821: T = c3815 + (c3526 + c3558 * c3794);
+                let c3823: T = c3528 + c140 * c3794;
+                let c3828: T = self.jac[14][5]
+                    + (c3533 + c3561 * c3794 + T::constant(1.2) * c3795);
+                let c3831: T = self.jac[14][6] + (c3536 + c3562 * c3794);
+                let c3834: T = T::constant(0.1) * c3797;
+                let c3835: T = c3540 + c3557 * c3796 + c3834;
+                let c3837: T = c3542 + c60 * c3796;
+                let c3840: T = c3834 + (c3545 + c3558 * c3796);
+                let c3842: T = c3547 + c140 * c3796;
+                let c3847: T = self.jac[14][7]
+                    + (c3552 + c3561 * c3796 + T::constant(1.2) * c3797);
+                let c3850: T = self.jac[14][8] + (c3555 + c3562 * c3796);
+                let c3851: T = T::constant(0.1) * c3798;
+                let c3852: T = c3557 + c3851;
+                let c3853: T = c3558 + c3851;
+                let c3856: T = self.jac[14][9] + (c3561 + T::constant(1.2) * c3798);
+                let c3857: T = c3562 + self.jac[14][10];
+                let c3897: T = self.obs[14][0] - reference.track[14][0];
+                let c3898: T = T::constant(10.0) * c3816;
+                let c3903: T = T::constant(10.0) * c3818;
+                let c3910: T = T::constant(10.0) * c3821;
+                let c3919: T = T::constant(10.0) * c3823;
+                let c3930: T = T::constant(10.0) * c3828;
+                let c3943: T = T::constant(10.0) * c3831;
+                let c3958: T = self.obs[14][1] - reference.track[14][1];
+                let c3959: T = T::constant(10.0) * c3835;
+                let c3964: T = T::constant(10.0) * c3837;
+                let c3971: T = T::constant(10.0) * c3840;
+                let c3980: T = T::constant(10.0) * c3842;
+                let c3991: T = T::constant(10.0) * c3847;
+                let c4004: T = T::constant(10.0) * c3850;
+                let c4019: T = self.obs[14][2] - reference.track[14][2];
+                let c4020: T = T::constant(2.0) * c3852;
+                let c4026: T = uprev[1] * T::constant(-0.2) - c7 + c1 * T::constant(1.4)
+                    + c29 + c84 * c91 + c97 * c103 + c110 * c117 + c189 * c195
+                    + c219 * c225 + c117 * c252 + c372 * c378 + c426 * c432 + c117 * c487
+                    + c653 * c659 + c714 * c720 + c117 * c775 + c948 * c954
+                    + c1009 * c1015 + c117 * c1070 + c1241 * c1247 + c1302 * c1308
+                    + c117 * c1363 + c1536 * c1542 + c1597 * c1603 + c117 * c1658
+                    + c1828 * c1834 + c1889 * c1895 + c117 * c1950 + c2123 * c2129
+                    + c2184 * c2190 + c117 * c2245 + c2418 * c2424 + c2479 * c2485
+                    + c117 * c2540 + c2714 * c2720 + c2775 * c2781 + c117 * c2836
+                    + c3010 * c3016 + c3071 * c3077 + c117 * c3132 + c3306 * c3312
+                    + c3367 * c3373 + c117 * c3428 + c3601 * c3607 + c3662 * c3668
+                    + c117 * c3723 + c3897 * c3903 + c3958 * c3964 + c117 * c4019;
+                let c4028: T = c55 * c91 + c57 * c103 + c59 * c117 + c152 * c195
+                    + c158 * c225 + c117 * c162 + c312 * c378 + c323 * c432 + c117 * c332
+                    + c576 * c659 + c594 * c720 + c117 * c610 + c867 * c954
+                    + c886 * c1015 + c117 * c903 + c1162 * c1247 + c1181 * c1308
+                    + c117 * c1198 + c1455 * c1542 + c1474 * c1603 + c117 * c1491
+                    + c1747 * c1834 + c1766 * c1895 + c117 * c1783 + c2042 * c2129
+                    + c2061 * c2190 + c117 * c2078 + c2337 * c2424 + c2356 * c2485
+                    + c117 * c2373 + c2633 * c2720 + c2652 * c2781 + c117 * c2669
+                    + c2929 * c3016 + c2948 * c3077 + c117 * c2965 + c3225 * c3312
+                    + c3244 * c3373 + c117 * c3261 + c3521 * c3607 + c3540 * c3668
+                    + c117 * c3557 + c3816 * c3903 + c3835 * c3964 + c117 * c3852;
+                let c4029: T = c122
                     + (c122
                         + (c122
                             + (c122
@@ -1368,53 +1375,53 @@ for BicycleKernels<T> {
                                                         + (c122
                                                             + (c122
                                                                 + (c122
-                                                                    + (T::constant(1.4) + c56 * c91 + c58 * c103 + c122
-                                                                        + c154 * c195 + c160 * c225) + c314 * c378 + c325 * c432)
-                                                                + c578 * c659 + c596 * c720) + c869 * c954 + c888 * c1015)
-                                                        + c1164 * c1247 + c1183 * c1308) + c1457 * c1542
-                                                    + c1476 * c1603) + c1749 * c1834 + c1768 * c1895)
-                                            + c2044 * c2129 + c2063 * c2190) + c2339 * c2424
-                                        + c2358 * c2485) + c2635 * c2720 + c2654 * c2781)
-                                + c2931 * c3016 + c2950 * c3077) + c3227 * c3312
-                            + c3246 * c3373) + c3523 * c3607 + c3542 * c3668)
-                    + c3818 * c3903 + c3837 * c3964);
-            let c4030: T = T::constant(2.0) * c3853;
-            let c4036: T = c154 * c202 + c160 * c232 + c60 * c263 + c314 * c385
-                + c325 * c439 + c60 * c498 + c578 * c666 + c596 * c727 + c60 * c786
-                + c869 * c961 + c888 * c1022 + c60 * c1081 + c1164 * c1254
-                + c1183 * c1315 + c60 * c1374 + c1457 * c1549 + c1476 * c1610
-                + c60 * c1669 + c1749 * c1841 + c1768 * c1902 + c60 * c1961
-                + c2044 * c2136 + c2063 * c2197 + c60 * c2256 + c2339 * c2431
-                + c2358 * c2492 + c60 * c2551 + c2635 * c2727 + c2654 * c2788
-                + c60 * c2847 + c2931 * c3023 + c2950 * c3084 + c60 * c3143
-                + c3227 * c3319 + c3246 * c3380 + c60 * c3439 + c3523 * c3614
-                + c3542 * c3675 + c60 * c3734 + c3818 * c3910 + c3837 * c3971
-                + c60 * c4030;
-            let c4040: T = c1 * T::constant(-0.2) - c7 + c3 * T::constant(1.4)
-                + c5 * T::constant(-0.2) + c189 * c210 + c219 * c241 + c252 * c272
-                + c372 * c394 + c426 * c448 + c272 * c487 + c653 * c675 + c714 * c736
-                + c272 * c775 + c948 * c970 + c1009 * c1031 + c272 * c1070
-                + c1241 * c1263 + c1302 * c1324 + c272 * c1363 + c1536 * c1558
-                + c1597 * c1619 + c272 * c1658 + c1828 * c1850 + c1889 * c1911
-                + c272 * c1950 + c2123 * c2145 + c2184 * c2206 + c272 * c2245
-                + c2418 * c2440 + c2479 * c2501 + c272 * c2540 + c2714 * c2736
-                + c2775 * c2797 + c272 * c2836 + c3010 * c3032 + c3071 * c3093
-                + c272 * c3132 + c3306 * c3328 + c3367 * c3389 + c272 * c3428
-                + c3601 * c3623 + c3662 * c3684 + c272 * c3723 + c3897 * c3919
-                + c3958 * c3980 + c272 * c4019;
-            let c4042: T = c152 * c210 + c158 * c241 + c162 * c272 + c312 * c394
-                + c323 * c448 + c272 * c332 + c576 * c675 + c594 * c736 + c272 * c610
-                + c867 * c970 + c886 * c1031 + c272 * c903 + c1162 * c1263
-                + c1181 * c1324 + c272 * c1198 + c1455 * c1558 + c1474 * c1619
-                + c272 * c1491 + c1747 * c1850 + c1766 * c1911 + c272 * c1783
-                + c2042 * c2145 + c2061 * c2206 + c272 * c2078 + c2337 * c2440
-                + c2356 * c2501 + c272 * c2373 + c2633 * c2736 + c2652 * c2797
-                + c272 * c2669 + c2929 * c3032 + c2948 * c3093 + c272 * c2965
-                + c3225 * c3328 + c3244 * c3389 + c272 * c3261 + c3521 * c3623
-                + c3540 * c3684 + c272 * c3557 + c3816 * c3919 + c3835 * c3980
-                + c272 * c3852;
-            let c4043: T = c277
-                + (c277
+                                                                    + (c122
+                                                                        + (T::constant(1.4) + c56 * c91 + c58 * c103 + c122
+                                                                            + c154 * c195 + c160 * c225) + c314 * c378 + c325 * c432)
+                                                                    + c578 * c659 + c596 * c720) + c869 * c954 + c888 * c1015)
+                                                            + c1164 * c1247 + c1183 * c1308) + c1457 * c1542
+                                                        + c1476 * c1603) + c1749 * c1834 + c1768 * c1895)
+                                                + c2044 * c2129 + c2063 * c2190) + c2339 * c2424
+                                            + c2358 * c2485) + c2635 * c2720 + c2654 * c2781)
+                                    + c2931 * c3016 + c2950 * c3077) + c3227 * c3312
+                                + c3246 * c3373) + c3523 * c3607 + c3542 * c3668)
+                        + c3818 * c3903 + c3837 * c3964);
+                let c4030: T = T::constant(2.0) * c3853;
+                let c4036: T = c154 * c202 + c160 * c232 + c60 * c263 + c314 * c385
+                    + c325 * c439 + c60 * c498 + c578 * c666 + c596 * c727 + c60 * c786
+                    + c869 * c961 + c888 * c1022 + c60 * c1081 + c1164 * c1254
+                    + c1183 * c1315 + c60 * c1374 + c1457 * c1549 + c1476 * c1610
+                    + c60 * c1669 + c1749 * c1841 + c1768 * c1902 + c60 * c1961
+                    + c2044 * c2136 + c2063 * c2197 + c60 * c2256 + c2339 * c2431
+                    + c2358 * c2492 + c60 * c2551 + c2635 * c2727 + c2654 * c2788
+                    + c60 * c2847 + c2931 * c3023 + c2950 * c3084 + c60 * c3143
+                    + c3227 * c3319 + c3246 * c3380 + c60 * c3439 + c3523 * c3614
+                    + c3542 * c3675 + c60 * c3734 + c3818 * c3910 + c3837 * c3971
+                    + c60 * c4030;
+                let c4040: T = c1 * T::constant(-0.2) - c7 + c3 * T::constant(1.4)
+                    + c5 * T::constant(-0.2) + c189 * c210 + c219 * c241 + c252 * c272
+                    + c372 * c394 + c426 * c448 + c272 * c487 + c653 * c675 + c714 * c736
+                    + c272 * c775 + c948 * c970 + c1009 * c1031 + c272 * c1070
+                    + c1241 * c1263 + c1302 * c1324 + c272 * c1363 + c1536 * c1558
+                    + c1597 * c1619 + c272 * c1658 + c1828 * c1850 + c1889 * c1911
+                    + c272 * c1950 + c2123 * c2145 + c2184 * c2206 + c272 * c2245
+                    + c2418 * c2440 + c2479 * c2501 + c272 * c2540 + c2714 * c2736
+                    + c2775 * c2797 + c272 * c2836 + c3010 * c3032 + c3071 * c3093
+                    + c272 * c3132 + c3306 * c3328 + c3367 * c3389 + c272 * c3428
+                    + c3601 * c3623 + c3662 * c3684 + c272 * c3723 + c3897 * c3919
+                    + c3958 * c3980 + c272 * c4019;
+                let c4042: T = c152 * c210 + c158 * c241 + c162 * c272 + c312 * c394
+                    + c323 * c448 + c272 * c332 + c576 * c675 + c594 * c736 + c272 * c610
+                    + c867 * c970 + c886 * c1031 + c272 * c903 + c1162 * c1263
+                    + c1181 * c1324 + c272 * c1198 + c1455 * c1558 + c1474 * c1619
+                    + c272 * c1491 + c1747 * c1850 + c1766 * c1911 + c272 * c1783
+                    + c2042 * c2145 + c2061 * c2206 + c272 * c2078 + c2337 * c2440
+                    + c2356 * c2501 + c272 * c2373 + c2633 * c2736 + c2652 * c2797
+                    + c272 * c2669 + c2929 * c3032 + c2948 * c3093 + c272 * c2965
+                    + c3225 * c3328 + c3244 * c3389 + c272 * c3261 + c3521 * c3623
+                    + c3540 * c3684 + c272 * c3557 + c3816 * c3919 + c3835 * c3980
+                    + c272 * c3852;
+                let c4043: T = c277
                     + (c277
                         + (c277
                             + (c277
@@ -1426,29 +1433,29 @@ for BicycleKernels<T> {
                                                     + (c277
                                                         + (c277
                                                             + (c277
-                                                                + (T::constant(-0.2) + c154 * c210 + c160 * c241 + c277
-                                                                    + c314 * c394 + c325 * c448) + c578 * c675 + c596 * c736)
-                                                            + c869 * c970 + c888 * c1031) + c1164 * c1263
-                                                        + c1183 * c1324) + c1457 * c1558 + c1476 * c1619)
-                                                + c1749 * c1850 + c1768 * c1911) + c2044 * c2145
-                                            + c2063 * c2206) + c2339 * c2440 + c2358 * c2501)
-                                    + c2635 * c2736 + c2654 * c2797) + c2931 * c3032
-                                + c2950 * c3093) + c3227 * c3328 + c3246 * c3389)
-                        + c3523 * c3623 + c3542 * c3684) + c3818 * c3919
-                    + c3837 * c3980);
-            let c4045: T = c135 * c210 + c137 * c241 + c139 * c272 + c317 * c394
-                + c328 * c448 + c272 * c333 + c581 * c675 + c599 * c736 + c272 * c611
-                + c872 * c970 + c891 * c1031 + c272 * c904 + c1167 * c1263
-                + c1186 * c1324 + c272 * c1199 + c1460 * c1558 + c1479 * c1619
-                + c272 * c1492 + c1752 * c1850 + c1771 * c1911 + c272 * c1784
-                + c2047 * c2145 + c2066 * c2206 + c272 * c2079 + c2342 * c2440
-                + c2361 * c2501 + c272 * c2374 + c2638 * c2736 + c2657 * c2797
-                + c272 * c2670 + c2934 * c3032 + c2953 * c3093 + c272 * c2966
-                + c3230 * c3328 + c3249 * c3389 + c272 * c3262 + c3526 * c3623
-                + c3545 * c3684 + c272 * c3558 + c3821 * c3919 + c3840 * c3980
-                + c272 * c3853;
-            let c4046: T = c281
-                + (c281
+                                                                + (c277
+                                                                    + (T::constant(-0.2) + c154 * c210 + c160 * c241 + c277
+                                                                        + c314 * c394 + c325 * c448) + c578 * c675 + c596 * c736)
+                                                                + c869 * c970 + c888 * c1031) + c1164 * c1263
+                                                            + c1183 * c1324) + c1457 * c1558 + c1476 * c1619)
+                                                    + c1749 * c1850 + c1768 * c1911) + c2044 * c2145
+                                                + c2063 * c2206) + c2339 * c2440 + c2358 * c2501)
+                                        + c2635 * c2736 + c2654 * c2797) + c2931 * c3032
+                                    + c2950 * c3093) + c3227 * c3328 + c3246 * c3389)
+                            + c3523 * c3623 + c3542 * c3684) + c3818 * c3919
+                        + c3837 * c3980);
+                let c4045: T = c135 * c210 + c137 * c241 + c139 * c272 + c317 * c394
+                    + c328 * c448 + c272 * c333 + c581 * c675 + c599 * c736 + c272 * c611
+                    + c872 * c970 + c891 * c1031 + c272 * c904 + c1167 * c1263
+                    + c1186 * c1324 + c272 * c1199 + c1460 * c1558 + c1479 * c1619
+                    + c272 * c1492 + c1752 * c1850 + c1771 * c1911 + c272 * c1784
+                    + c2047 * c2145 + c2066 * c2206 + c272 * c2079 + c2342 * c2440
+                    + c2361 * c2501 + c272 * c2374 + c2638 * c2736 + c2657 * c2797
+                    + c272 * c2670 + c2934 * c3032 + c2953 * c3093 + c272 * c2966
+                    + c3230 * c3328 + c3249 * c3389 + c272 * c3262 + c3526 * c3623
+                    + c3545 * c3684 + c272 * c3558 + c3821 * c3919 + c3840 * c3980
+                    + c272 * c3853;
+                let c4046: T = c281
                     + (c281
                         + (c281
                             + (c281
@@ -1460,128 +1467,130 @@ for BicycleKernels<T> {
                                                     + (c281
                                                         + (c281
                                                             + (c281
-                                                                + (T::constant(1.4) + c136 * c210 + c138 * c241 + c281
-                                                                    + c319 * c394 + c330 * c448) + c583 * c675 + c601 * c736)
-                                                            + c874 * c970 + c893 * c1031) + c1169 * c1263
-                                                        + c1188 * c1324) + c1462 * c1558 + c1481 * c1619)
-                                                + c1754 * c1850 + c1773 * c1911) + c2049 * c2145
-                                            + c2068 * c2206) + c2344 * c2440 + c2363 * c2501)
-                                    + c2640 * c2736 + c2659 * c2797) + c2936 * c3032
-                                + c2955 * c3093) + c3232 * c3328 + c3251 * c3389)
-                        + c3528 * c3623 + c3547 * c3684) + c3823 * c3919
-                    + c3842 * c3980);
-            let c4047: T = T::constant(2.0) * c3856;
-            let c4053: T = c314 * c405 + c325 * c459 + c60 * c515 + c578 * c686
-                + c596 * c747 + c60 * c803 + c869 * c981 + c888 * c1042 + c60 * c1098
-                + c1164 * c1274 + c1183 * c1335 + c60 * c1391 + c1457 * c1569
-                + c1476 * c1630 + c60 * c1686 + c1749 * c1861 + c1768 * c1922
-                + c60 * c1978 + c2044 * c2156 + c2063 * c2217 + c60 * c2273
-                + c2339 * c2451 + c2358 * c2512 + c60 * c2568 + c2635 * c2747
-                + c2654 * c2808 + c60 * c2864 + c2931 * c3043 + c2950 * c3104
-                + c60 * c3160 + c3227 * c3339 + c3246 * c3400 + c60 * c3456
-                + c3523 * c3634 + c3542 * c3695 + c60 * c3751 + c3818 * c3930
-                + c3837 * c3991 + c60 * c4047;
-            let c4057: T = c319 * c405 + c330 * c459 + c140 * c515 + c583 * c686
-                + c601 * c747 + c140 * c803 + c874 * c981 + c893 * c1042 + c140 * c1098
-                + c1169 * c1274 + c1188 * c1335 + c140 * c1391 + c1462 * c1569
-                + c1481 * c1630 + c140 * c1686 + c1754 * c1861 + c1773 * c1922
-                + c140 * c1978 + c2049 * c2156 + c2068 * c2217 + c140 * c2273
-                + c2344 * c2451 + c2363 * c2512 + c140 * c2568 + c2640 * c2747
-                + c2659 * c2808 + c140 * c2864 + c2936 * c3043 + c2955 * c3104
-                + c140 * c3160 + c3232 * c3339 + c3251 * c3400 + c140 * c3456
-                + c3528 * c3634 + c3547 * c3695 + c140 * c3751 + c3823 * c3930
-                + c3842 * c3991 + c140 * c4047;
-            let c4060: T = T::constant(2.0) * c3857;
-            let c4062: T = c29 - c7 + c5 * T::constant(1.2) + c372 * c415 + c426 * c472
-                + c487 * c528 + c653 * c699 + c714 * c760 + c775 * c816 + c948 * c994
-                + c1009 * c1055 + c1070 * c1111 + c1241 * c1287 + c1302 * c1348
-                + c1363 * c1404 + c1536 * c1582 + c1597 * c1643 + c1658 * c1699
-                + c1828 * c1874 + c1889 * c1935 + c1950 * c1991 + c2123 * c2169
-                + c2184 * c2230 + c2245 * c2286 + c2418 * c2464 + c2479 * c2525
-                + c2540 * c2581 + c2714 * c2760 + c2775 * c2821 + c2836 * c2877
-                + c3010 * c3056 + c3071 * c3117 + c3132 * c3173 + c3306 * c3352
-                + c3367 * c3413 + c3428 * c3469 + c3601 * c3647 + c3662 * c3708
-                + c3723 * c3764 + c3897 * c3943 + c3958 * c4004 + c4019 * c4060;
-            let c4064: T = c312 * c415 + c323 * c472 + c332 * c528 + c576 * c699
-                + c594 * c760 + c610 * c816 + c867 * c994 + c886 * c1055 + c903 * c1111
-                + c1162 * c1287 + c1181 * c1348 + c1198 * c1404 + c1455 * c1582
-                + c1474 * c1643 + c1491 * c1699 + c1747 * c1874 + c1766 * c1935
-                + c1783 * c1991 + c2042 * c2169 + c2061 * c2230 + c2078 * c2286
-                + c2337 * c2464 + c2356 * c2525 + c2373 * c2581 + c2633 * c2760
-                + c2652 * c2821 + c2669 * c2877 + c2929 * c3056 + c2948 * c3117
-                + c2965 * c3173 + c3225 * c3352 + c3244 * c3413 + c3261 * c3469
-                + c3521 * c3647 + c3540 * c3708 + c3557 * c3764 + c3816 * c3943
-                + c3835 * c4004 + c3852 * c4060;
-            let c4066: T = c314 * c415 + c325 * c472 + c60 * c528 + c578 * c699
-                + c596 * c760 + c60 * c816 + c869 * c994 + c888 * c1055 + c60 * c1111
-                + c1164 * c1287 + c1183 * c1348 + c60 * c1404 + c1457 * c1582
-                + c1476 * c1643 + c60 * c1699 + c1749 * c1874 + c1768 * c1935
-                + c60 * c1991 + c2044 * c2169 + c2063 * c2230 + c60 * c2286
-                + c2339 * c2464 + c2358 * c2525 + c60 * c2581 + c2635 * c2760
-                + c2654 * c2821 + c60 * c2877 + c2931 * c3056 + c2950 * c3117
-                + c60 * c3173 + c3227 * c3352 + c3246 * c3413 + c60 * c3469
-                + c3523 * c3647 + c3542 * c3708 + c60 * c3764 + c3818 * c3943
-                + c3837 * c4004 + c60 * c4060;
-            let c4068: T = c317 * c415 + c328 * c472 + c333 * c528 + c581 * c699
-                + c599 * c760 + c611 * c816 + c872 * c994 + c891 * c1055 + c904 * c1111
-                + c1167 * c1287 + c1186 * c1348 + c1199 * c1404 + c1460 * c1582
-                + c1479 * c1643 + c1492 * c1699 + c1752 * c1874 + c1771 * c1935
-                + c1784 * c1991 + c2047 * c2169 + c2066 * c2230 + c2079 * c2286
-                + c2342 * c2464 + c2361 * c2525 + c2374 * c2581 + c2638 * c2760
-                + c2657 * c2821 + c2670 * c2877 + c2934 * c3056 + c2953 * c3117
-                + c2966 * c3173 + c3230 * c3352 + c3249 * c3413 + c3262 * c3469
-                + c3526 * c3647 + c3545 * c3708 + c3558 * c3764 + c3821 * c3943
-                + c3840 * c4004 + c3853 * c4060;
-            let c4070: T = T::constant(-0.2) + c319 * c415 + c330 * c472 + c140 * c528
-                + c583 * c699 + c601 * c760 + c140 * c816 + c874 * c994 + c893 * c1055
-                + c140 * c1111 + c1169 * c1287 + c1188 * c1348 + c140 * c1404
-                + c1462 * c1582 + c1481 * c1643 + c140 * c1699 + c1754 * c1874
-                + c1773 * c1935 + c140 * c1991 + c2049 * c2169 + c2068 * c2230
-                + c140 * c2286 + c2344 * c2464 + c2363 * c2525 + c140 * c2581
-                + c2640 * c2760 + c2659 * c2821 + c140 * c2877 + c2936 * c3056
-                + c2955 * c3117 + c140 * c3173 + c3232 * c3352 + c3251 * c3413
-                + c140 * c3469 + c3528 * c3647 + c3547 * c3708 + c140 * c3764
-                + c3823 * c3943 + c3842 * c4004 + c140 * c4060;
-            let c4072: T = c295 * c415 + c297 * c472 + c299 * c528 + c587 * c699
-                + c605 * c760 + c613 * c816 + c879 * c994 + c898 * c1055 + c907 * c1111
-                + c1174 * c1287 + c1193 * c1348 + c1202 * c1404 + c1467 * c1582
-                + c1486 * c1643 + c1495 * c1699 + c1759 * c1874 + c1778 * c1935
-                + c1787 * c1991 + c2054 * c2169 + c2073 * c2230 + c2082 * c2286
-                + c2349 * c2464 + c2368 * c2525 + c2377 * c2581 + c2645 * c2760
-                + c2664 * c2821 + c2673 * c2877 + c2941 * c3056 + c2960 * c3117
-                + c2969 * c3173 + c3237 * c3352 + c3256 * c3413 + c3265 * c3469
-                + c3533 * c3647 + c3552 * c3708 + c3561 * c3764 + c3828 * c3943
-                + c3847 * c4004 + c3856 * c4060;
-            let c4074: T = T::constant(1.2) + c296 * c415 + c298 * c472 + c300 * c528
-                + c590 * c699 + c608 * c760 + c614 * c816 + c882 * c994 + c901 * c1055
-                + c908 * c1111 + c1177 * c1287 + c1196 * c1348 + c1203 * c1404
-                + c1470 * c1582 + c1489 * c1643 + c1496 * c1699 + c1762 * c1874
-                + c1781 * c1935 + c1788 * c1991 + c2057 * c2169 + c2076 * c2230
-                + c2083 * c2286 + c2352 * c2464 + c2371 * c2525 + c2378 * c2581
-                + c2648 * c2760 + c2667 * c2821 + c2674 * c2877 + c2944 * c3056
-                + c2963 * c3117 + c2970 * c3173 + c3240 * c3352 + c3259 * c3413
-                + c3266 * c3469 + c3536 * c3647 + c3555 * c3708 + c3562 * c3764
-                + c3831 * c3943 + c3850 * c4004 + c3857 * c4060;
-            let c4075: T = self.obs[14][3] - reference.track[14][3];
-            let c4076: T = T::constant(0.2) * c4075;
-            let c4077: T = c13 + uprev[0] * T::constant(-0.2)
-                + c0 * T::constant(0.6000000000000001) + c25 + c84 * c86 + c97 * c98
-                + c110 * c112
-                + (self.obs[0][3] - reference.track[0][3]) * T::constant(0.2)
-                + c189 * c190 + c219 * c220 + c252 * c253 + c284 + c372 * c373
-                + c426 * c427 + c487 * c488 + c544 + c653 * c654 + c714 * c715
-                + c775 * c776 + c832 + c948 * c949 + c1009 * c1010 + c1070 * c1071
-                + c1127 + c1241 * c1242 + c1302 * c1303 + c1363 * c1364 + c1420
-                + c1536 * c1537 + c1597 * c1598 + c1658 * c1659 + c1715 + c1828 * c1829
-                + c1889 * c1890 + c1950 * c1951 + c2007 + c2123 * c2124 + c2184 * c2185
-                + c2245 * c2246 + c2302 + c2418 * c2419 + c2479 * c2480 + c2540 * c2541
-                + c2597 + c2714 * c2715 + c2775 * c2776 + c2836 * c2837 + c2893
-                + c3010 * c3011 + c3071 * c3072 + c3132 * c3133 + c3189 + c3306 * c3307
-                + c3367 * c3368 + c3428 * c3429 + c3485 + c3601 * c3602 + c3662 * c3663
-                + c3723 * c3724 + c3780 + c3897 * c3898 + c3958 * c3959 + c4019 * c4020
-                + c4076;
-            let c4078: T = T::constant(0.020000000000000004)
-                + (T::constant(0.020000000000000004)
+                                                                + (c281
+                                                                    + (T::constant(1.4) + c136 * c210 + c138 * c241 + c281
+                                                                        + c319 * c394 + c330 * c448) + c583 * c675 + c601 * c736)
+                                                                + c874 * c970 + c893 * c1031) + c1169 * c1263
+                                                            + c1188 * c1324) + c1462 * c1558 + c1481 * c1619)
+                                                    + c1754 * c1850 + c1773 * c1911) + c2049 * c2145
+                                                + c2068 * c2206) + c2344 * c2440 + c2363 * c2501)
+                                        + c2640 * c2736 + c2659 * c2797) + c2936 * c3032
+                                    + c2955 * c3093) + c3232 * c3328 + c3251 * c3389)
+                            + c3528 * c3623 + c3547 * c3684) + c3823 * c3919
+                        + c3842 * c3980);
+                let c4047: T = T::constant(2.0) * c3856;
+                let c4053: T = c314 * c405 + c325 * c459 + c60 * c515 + c578 * c686
+                    + c596 * c747 + c60 * c803 + c869 * c981 + c888 * c1042 + c60 * c1098
+                    + c1164 * c1274 + c1183 * c1335 + c60 * c1391 + c1457 * c1569
+                    + c1476 * c1630 + c60 * c1686 + c1749 * c1861 + c1768 * c1922
+                    + c60 * c1978 + c2044 * c2156 + c2063 * c2217 + c60 * c2273
+                    + c2339 * c2451 + c2358 * c2512 + c60 * c2568 + c2635 * c2747
+                    + c2654 * c2808 + c60 * c2864 + c2931 * c3043 + c2950 * c3104
+                    + c60 * c3160 + c3227 * c3339 + c3246 * c3400 + c60 * c3456
+                    + c3523 * c3634 + c3542 * c3695 + c60 * c3751 + c3818 * c3930
+                    + c3837 * c3991 + c60 * c4047;
+                let c4057: T = c319 * c405 + c330 * c459 + c140 * c515 + c583 * c686
+                    + c601 * c747 + c140 * c803 + c874 * c981 + c893 * c1042
+                    + c140 * c1098 + c1169 * c1274 + c1188 * c1335 + c140 * c1391
+                    + c1462 * c1569 + c1481 * c1630 + c140 * c1686 + c1754 * c1861
+                    + c1773 * c1922 + c140 * c1978 + c2049 * c2156 + c2068 * c2217
+                    + c140 * c2273 + c2344 * c2451 + c2363 * c2512 + c140 * c2568
+                    + c2640 * c2747 + c2659 * c2808 + c140 * c2864 + c2936 * c3043
+                    + c2955 * c3104 + c140 * c3160 + c3232 * c3339 + c3251 * c3400
+                    + c140 * c3456 + c3528 * c3634 + c3547 * c3695 + c140 * c3751
+                    + c3823 * c3930 + c3842 * c3991 + c140 * c4047;
+                let c4060: T = T::constant(2.0) * c3857;
+                let c4062: T = c29 - c7 + c5 * T::constant(1.2) + c372 * c415
+                    + c426 * c472 + c487 * c528 + c653 * c699 + c714 * c760 + c775 * c816
+                    + c948 * c994 + c1009 * c1055 + c1070 * c1111 + c1241 * c1287
+                    + c1302 * c1348 + c1363 * c1404 + c1536 * c1582 + c1597 * c1643
+                    + c1658 * c1699 + c1828 * c1874 + c1889 * c1935 + c1950 * c1991
+                    + c2123 * c2169 + c2184 * c2230 + c2245 * c2286 + c2418 * c2464
+                    + c2479 * c2525 + c2540 * c2581 + c2714 * c2760 + c2775 * c2821
+                    + c2836 * c2877 + c3010 * c3056 + c3071 * c3117 + c3132 * c3173
+                    + c3306 * c3352 + c3367 * c3413 + c3428 * c3469 + c3601 * c3647
+                    + c3662 * c3708 + c3723 * c3764 + c3897 * c3943 + c3958 * c4004
+                    + c4019 * c4060;
+                let c4064: T = c312 * c415 + c323 * c472 + c332 * c528 + c576 * c699
+                    + c594 * c760 + c610 * c816 + c867 * c994 + c886 * c1055
+                    + c903 * c1111 + c1162 * c1287 + c1181 * c1348 + c1198 * c1404
+                    + c1455 * c1582 + c1474 * c1643 + c1491 * c1699 + c1747 * c1874
+                    + c1766 * c1935 + c1783 * c1991 + c2042 * c2169 + c2061 * c2230
+                    + c2078 * c2286 + c2337 * c2464 + c2356 * c2525 + c2373 * c2581
+                    + c2633 * c2760 + c2652 * c2821 + c2669 * c2877 + c2929 * c3056
+                    + c2948 * c3117 + c2965 * c3173 + c3225 * c3352 + c3244 * c3413
+                    + c3261 * c3469 + c3521 * c3647 + c3540 * c3708 + c3557 * c3764
+                    + c3816 * c3943 + c3835 * c4004 + c3852 * c4060;
+                let c4066: T = c314 * c415 + c325 * c472 + c60 * c528 + c578 * c699
+                    + c596 * c760 + c60 * c816 + c869 * c994 + c888 * c1055 + c60 * c1111
+                    + c1164 * c1287 + c1183 * c1348 + c60 * c1404 + c1457 * c1582
+                    + c1476 * c1643 + c60 * c1699 + c1749 * c1874 + c1768 * c1935
+                    + c60 * c1991 + c2044 * c2169 + c2063 * c2230 + c60 * c2286
+                    + c2339 * c2464 + c2358 * c2525 + c60 * c2581 + c2635 * c2760
+                    + c2654 * c2821 + c60 * c2877 + c2931 * c3056 + c2950 * c3117
+                    + c60 * c3173 + c3227 * c3352 + c3246 * c3413 + c60 * c3469
+                    + c3523 * c3647 + c3542 * c3708 + c60 * c3764 + c3818 * c3943
+                    + c3837 * c4004 + c60 * c4060;
+                let c4068: T = c317 * c415 + c328 * c472 + c333 * c528 + c581 * c699
+                    + c599 * c760 + c611 * c816 + c872 * c994 + c891 * c1055
+                    + c904 * c1111 + c1167 * c1287 + c1186 * c1348 + c1199 * c1404
+                    + c1460 * c1582 + c1479 * c1643 + c1492 * c1699 + c1752 * c1874
+                    + c1771 * c1935 + c1784 * c1991 + c2047 * c2169 + c2066 * c2230
+                    + c2079 * c2286 + c2342 * c2464 + c2361 * c2525 + c2374 * c2581
+                    + c2638 * c2760 + c2657 * c2821 + c2670 * c2877 + c2934 * c3056
+                    + c2953 * c3117 + c2966 * c3173 + c3230 * c3352 + c3249 * c3413
+                    + c3262 * c3469 + c3526 * c3647 + c3545 * c3708 + c3558 * c3764
+                    + c3821 * c3943 + c3840 * c4004 + c3853 * c4060;
+                let c4070: T = T::constant(-0.2) + c319 * c415 + c330 * c472
+                    + c140 * c528 + c583 * c699 + c601 * c760 + c140 * c816 + c874 * c994
+                    + c893 * c1055 + c140 * c1111 + c1169 * c1287 + c1188 * c1348
+                    + c140 * c1404 + c1462 * c1582 + c1481 * c1643 + c140 * c1699
+                    + c1754 * c1874 + c1773 * c1935 + c140 * c1991 + c2049 * c2169
+                    + c2068 * c2230 + c140 * c2286 + c2344 * c2464 + c2363 * c2525
+                    + c140 * c2581 + c2640 * c2760 + c2659 * c2821 + c140 * c2877
+                    + c2936 * c3056 + c2955 * c3117 + c140 * c3173 + c3232 * c3352
+                    + c3251 * c3413 + c140 * c3469 + c3528 * c3647 + c3547 * c3708
+                    + c140 * c3764 + c3823 * c3943 + c3842 * c4004 + c140 * c4060;
+                let c4072: T = c295 * c415 + c297 * c472 + c299 * c528 + c587 * c699
+                    + c605 * c760 + c613 * c816 + c879 * c994 + c898 * c1055
+                    + c907 * c1111 + c1174 * c1287 + c1193 * c1348 + c1202 * c1404
+                    + c1467 * c1582 + c1486 * c1643 + c1495 * c1699 + c1759 * c1874
+                    + c1778 * c1935 + c1787 * c1991 + c2054 * c2169 + c2073 * c2230
+                    + c2082 * c2286 + c2349 * c2464 + c2368 * c2525 + c2377 * c2581
+                    + c2645 * c2760 + c2664 * c2821 + c2673 * c2877 + c2941 * c3056
+                    + c2960 * c3117 + c2969 * c3173 + c3237 * c3352 + c3256 * c3413
+                    + c3265 * c3469 + c3533 * c3647 + c3552 * c3708 + c3561 * c3764
+                    + c3828 * c3943 + c3847 * c4004 + c3856 * c4060;
+                let c4074: T = T::constant(1.2) + c296 * c415 + c298 * c472 + c300 * c528
+                    + c590 * c699 + c608 * c760 + c614 * c816 + c882 * c994
+                    + c901 * c1055 + c908 * c1111 + c1177 * c1287 + c1196 * c1348
+                    + c1203 * c1404 + c1470 * c1582 + c1489 * c1643 + c1496 * c1699
+                    + c1762 * c1874 + c1781 * c1935 + c1788 * c1991 + c2057 * c2169
+                    + c2076 * c2230 + c2083 * c2286 + c2352 * c2464 + c2371 * c2525
+                    + c2378 * c2581 + c2648 * c2760 + c2667 * c2821 + c2674 * c2877
+                    + c2944 * c3056 + c2963 * c3117 + c2970 * c3173 + c3240 * c3352
+                    + c3259 * c3413 + c3266 * c3469 + c3536 * c3647 + c3555 * c3708
+                    + c3562 * c3764 + c3831 * c3943 + c3850 * c4004 + c3857 * c4060;
+                let c4075: T = self.obs[14][3] - reference.track[14][3];
+                let c4076: T = T::constant(0.2) * c4075;
+                let c4077: T = c13 + uprev[0] * T::constant(-0.2)
+                    + c0 * T::constant(0.6000000000000001) + c25 + c84 * c86 + c97 * c98
+                    + c110 * c112
+                    + (self.obs[0][3] - reference.track[0][3]) * T::constant(0.2)
+                    + c189 * c190 + c219 * c220 + c252 * c253 + c284 + c372 * c373
+                    + c426 * c427 + c487 * c488 + c544 + c653 * c654 + c714 * c715
+                    + c775 * c776 + c832 + c948 * c949 + c1009 * c1010 + c1070 * c1071
+                    + c1127 + c1241 * c1242 + c1302 * c1303 + c1363 * c1364 + c1420
+                    + c1536 * c1537 + c1597 * c1598 + c1658 * c1659 + c1715
+                    + c1828 * c1829 + c1889 * c1890 + c1950 * c1951 + c2007
+                    + c2123 * c2124 + c2184 * c2185 + c2245 * c2246 + c2302
+                    + c2418 * c2419 + c2479 * c2480 + c2540 * c2541 + c2597
+                    + c2714 * c2715 + c2775 * c2776 + c2836 * c2837 + c2893
+                    + c3010 * c3011 + c3071 * c3072 + c3132 * c3133 + c3189
+                    + c3306 * c3307 + c3367 * c3368 + c3428 * c3429 + c3485
+                    + c3601 * c3602 + c3662 * c3663 + c3723 * c3724 + c3780
+                    + c3897 * c3898 + c3958 * c3959 + c4019 * c4020 + c4076;
+                let c4078: T = T::constant(0.020000000000000004)
                     + (T::constant(0.020000000000000004)
                         + (T::constant(0.020000000000000004)
                             + (T::constant(0.020000000000000004)
@@ -1594,37 +1603,38 @@ for BicycleKernels<T> {
                                                         + (T::constant(0.020000000000000004)
                                                             + (T::constant(0.020000000000000004)
                                                                 + (T::constant(0.020000000000000004)
-                                                                    + (T::constant(0.6000000000000001) + c55 * c86 + c57 * c98
-                                                                        + c59 * c112 + T::constant(0.020000000000000004)
-                                                                        + c152 * c190 + c158 * c220 + c162 * c253) + c312 * c373
-                                                                    + c323 * c427 + c332 * c488) + c576 * c654 + c594 * c715
-                                                                + c610 * c776) + c867 * c949 + c886 * c1010 + c903 * c1071)
-                                                        + c1162 * c1242 + c1181 * c1303 + c1198 * c1364)
-                                                    + c1455 * c1537 + c1474 * c1598 + c1491 * c1659)
-                                                + c1747 * c1829 + c1766 * c1890 + c1783 * c1951)
-                                            + c2042 * c2124 + c2061 * c2185 + c2078 * c2246)
-                                        + c2337 * c2419 + c2356 * c2480 + c2373 * c2541)
-                                    + c2633 * c2715 + c2652 * c2776 + c2669 * c2837)
-                                + c2929 * c3011 + c2948 * c3072 + c2965 * c3133)
-                            + c3225 * c3307 + c3244 * c3368 + c3261 * c3429)
-                        + c3521 * c3602 + c3540 * c3663 + c3557 * c3724) + c3816 * c3898
-                    + c3835 * c3959 + c3852 * c4020);
-            let c4079: T = c13 + c0 * T::constant(-0.2)
-                + c2 * T::constant(0.6000000000000001) + c4 * T::constant(-0.2)
-                + c189 * c202 + c219 * c232 + c252 * c263 + c284 + c372 * c385
-                + c426 * c439 + c487 * c498 + c544 + c653 * c666 + c714 * c727
-                + c775 * c786 + c832 + c948 * c961 + c1009 * c1022 + c1070 * c1081
-                + c1127 + c1241 * c1254 + c1302 * c1315 + c1363 * c1374 + c1420
-                + c1536 * c1549 + c1597 * c1610 + c1658 * c1669 + c1715 + c1828 * c1841
-                + c1889 * c1902 + c1950 * c1961 + c2007 + c2123 * c2136 + c2184 * c2197
-                + c2245 * c2256 + c2302 + c2418 * c2431 + c2479 * c2492 + c2540 * c2551
-                + c2597 + c2714 * c2727 + c2775 * c2788 + c2836 * c2847 + c2893
-                + c3010 * c3023 + c3071 * c3084 + c3132 * c3143 + c3189 + c3306 * c3319
-                + c3367 * c3380 + c3428 * c3439 + c3485 + c3601 * c3614 + c3662 * c3675
-                + c3723 * c3734 + c3780 + c3897 * c3910 + c3958 * c3971 + c4019 * c4030
-                + c4076;
-            let c4080: T = T::constant(0.020000000000000004)
-                + (T::constant(0.020000000000000004)
+                                                                    + (T::constant(0.020000000000000004)
+                                                                        + (T::constant(0.6000000000000001) + c55 * c86 + c57 * c98
+                                                                            + c59 * c112 + T::constant(0.020000000000000004)
+                                                                            + c152 * c190 + c158 * c220 + c162 * c253) + c312 * c373
+                                                                        + c323 * c427 + c332 * c488) + c576 * c654 + c594 * c715
+                                                                    + c610 * c776) + c867 * c949 + c886 * c1010 + c903 * c1071)
+                                                            + c1162 * c1242 + c1181 * c1303 + c1198 * c1364)
+                                                        + c1455 * c1537 + c1474 * c1598 + c1491 * c1659)
+                                                    + c1747 * c1829 + c1766 * c1890 + c1783 * c1951)
+                                                + c2042 * c2124 + c2061 * c2185 + c2078 * c2246)
+                                            + c2337 * c2419 + c2356 * c2480 + c2373 * c2541)
+                                        + c2633 * c2715 + c2652 * c2776 + c2669 * c2837)
+                                    + c2929 * c3011 + c2948 * c3072 + c2965 * c3133)
+                                + c3225 * c3307 + c3244 * c3368 + c3261 * c3429)
+                            + c3521 * c3602 + c3540 * c3663 + c3557 * c3724)
+                        + c3816 * c3898 + c3835 * c3959 + c3852 * c4020);
+                let c4079: T = c13 + c0 * T::constant(-0.2)
+                    + c2 * T::constant(0.6000000000000001) + c4 * T::constant(-0.2)
+                    + c189 * c202 + c219 * c232 + c252 * c263 + c284 + c372 * c385
+                    + c426 * c439 + c487 * c498 + c544 + c653 * c666 + c714 * c727
+                    + c775 * c786 + c832 + c948 * c961 + c1009 * c1022 + c1070 * c1081
+                    + c1127 + c1241 * c1254 + c1302 * c1315 + c1363 * c1374 + c1420
+                    + c1536 * c1549 + c1597 * c1610 + c1658 * c1669 + c1715
+                    + c1828 * c1841 + c1889 * c1902 + c1950 * c1961 + c2007
+                    + c2123 * c2136 + c2184 * c2197 + c2245 * c2256 + c2302
+                    + c2418 * c2431 + c2479 * c2492 + c2540 * c2551 + c2597
+                    + c2714 * c2727 + c2775 * c2788 + c2836 * c2847 + c2893
+                    + c3010 * c3023 + c3071 * c3084 + c3132 * c3143 + c3189
+                    + c3306 * c3319 + c3367 * c3380 + c3428 * c3439 + c3485
+                    + c3601 * c3614 + c3662 * c3675 + c3723 * c3734 + c3780
+                    + c3897 * c3910 + c3958 * c3971 + c4019 * c4030 + c4076;
+                let c4080: T = T::constant(0.020000000000000004)
                     + (T::constant(0.020000000000000004)
                         + (T::constant(0.020000000000000004)
                             + (T::constant(0.020000000000000004)
@@ -1637,22 +1647,22 @@ for BicycleKernels<T> {
                                                         + (T::constant(0.020000000000000004)
                                                             + (T::constant(0.020000000000000004)
                                                                 + (T::constant(0.020000000000000004)
-                                                                    + (T::constant(-0.2) + c152 * c202 + c158 * c232
-                                                                        + c162 * c263) + c312 * c385 + c323 * c439 + c332 * c498)
-                                                                + c576 * c666 + c594 * c727 + c610 * c786) + c867 * c961
-                                                            + c886 * c1022 + c903 * c1081) + c1162 * c1254
-                                                        + c1181 * c1315 + c1198 * c1374) + c1455 * c1549
-                                                    + c1474 * c1610 + c1491 * c1669) + c1747 * c1841
-                                                + c1766 * c1902 + c1783 * c1961) + c2042 * c2136
-                                            + c2061 * c2197 + c2078 * c2256) + c2337 * c2431
-                                        + c2356 * c2492 + c2373 * c2551) + c2633 * c2727
-                                    + c2652 * c2788 + c2669 * c2847) + c2929 * c3023
-                                + c2948 * c3084 + c2965 * c3143) + c3225 * c3319
-                            + c3244 * c3380 + c3261 * c3439) + c3521 * c3614
-                        + c3540 * c3675 + c3557 * c3734) + c3816 * c3910 + c3835 * c3971
-                    + c3852 * c4030);
-            let c4081: T = T::constant(0.020000000000000004)
-                + (T::constant(0.020000000000000004)
+                                                                    + (T::constant(0.020000000000000004)
+                                                                        + (T::constant(-0.2) + c152 * c202 + c158 * c232
+                                                                            + c162 * c263) + c312 * c385 + c323 * c439 + c332 * c498)
+                                                                    + c576 * c666 + c594 * c727 + c610 * c786) + c867 * c961
+                                                                + c886 * c1022 + c903 * c1081) + c1162 * c1254
+                                                            + c1181 * c1315 + c1198 * c1374) + c1455 * c1549
+                                                        + c1474 * c1610 + c1491 * c1669) + c1747 * c1841
+                                                    + c1766 * c1902 + c1783 * c1961) + c2042 * c2136
+                                                + c2061 * c2197 + c2078 * c2256) + c2337 * c2431
+                                            + c2356 * c2492 + c2373 * c2551) + c2633 * c2727
+                                        + c2652 * c2788 + c2669 * c2847) + c2929 * c3023
+                                    + c2948 * c3084 + c2965 * c3143) + c3225 * c3319
+                                + c3244 * c3380 + c3261 * c3439) + c3521 * c3614
+                            + c3540 * c3675 + c3557 * c3734) + c3816 * c3910
+                        + c3835 * c3971 + c3852 * c4030);
+                let c4081: T = T::constant(0.020000000000000004)
                     + (T::constant(0.020000000000000004)
                         + (T::constant(0.020000000000000004)
                             + (T::constant(0.020000000000000004)
@@ -1665,563 +1675,610 @@ for BicycleKernels<T> {
                                                         + (T::constant(0.020000000000000004)
                                                             + (T::constant(0.020000000000000004)
                                                                 + (T::constant(0.020000000000000004)
-                                                                    + (T::constant(0.6000000000000001) + c135 * c202
-                                                                        + c137 * c232 + c139 * c263) + c317 * c385 + c328 * c439
-                                                                    + c333 * c498) + c581 * c666 + c599 * c727 + c611 * c786)
-                                                            + c872 * c961 + c891 * c1022 + c904 * c1081) + c1167 * c1254
-                                                        + c1186 * c1315 + c1199 * c1374) + c1460 * c1549
-                                                    + c1479 * c1610 + c1492 * c1669) + c1752 * c1841
-                                                + c1771 * c1902 + c1784 * c1961) + c2047 * c2136
-                                            + c2066 * c2197 + c2079 * c2256) + c2342 * c2431
-                                        + c2361 * c2492 + c2374 * c2551) + c2638 * c2727
-                                    + c2657 * c2788 + c2670 * c2847) + c2934 * c3023
-                                + c2953 * c3084 + c2966 * c3143) + c3230 * c3319
-                            + c3249 * c3380 + c3262 * c3439) + c3526 * c3614
-                        + c3545 * c3675 + c3558 * c3734) + c3821 * c3910 + c3840 * c3971
-                    + c3853 * c4030);
-            let c4084: T = c13 + c25 + c4 * T::constant(0.4) + c372 * c405 + c426 * c459
-                + c487 * c515 + c544 + c653 * c686 + c714 * c747 + c775 * c803
-                + T::constant(0.4) * c831 + c948 * c981 + c1009 * c1042 + c1070 * c1098
-                + T::constant(0.6000000000000001) * c1126 + c1241 * c1274 + c1302 * c1335
-                + c1363 * c1391 + c1419 * T::constant(0.8) + c1536 * c1569
-                + c1597 * c1630 + c1658 * c1686 + c1714 + c1828 * c1861 + c1889 * c1922
-                + c1950 * c1978 + T::constant(1.2) * c2006 + c2123 * c2156
-                + c2184 * c2217 + c2245 * c2273 + T::constant(1.4) * c2301
-                + c2418 * c2451 + c2479 * c2512 + c2540 * c2568
-                + c2596 * T::constant(1.5999999999999999) + c2714 * c2747 + c2775 * c2808
-                + c2836 * c2864 + c2892 * T::constant(1.7999999999999998) + c3010 * c3043
-                + c3071 * c3104 + c3132 * c3160 + c3188 * T::constant(1.9999999999999998)
-                + c3306 * c3339 + c3367 * c3400 + c3428 * c3456
-                + c3484 * T::constant(2.1999999999999997) + c3601 * c3634 + c3662 * c3695
-                + c3723 * c3751 + c3779 * T::constant(2.4) + c3897 * c3930
-                + c3958 * c3991 + c4019 * c4047 + c4075 * T::constant(2.6);
-            let c4086: T = T::constant(0.1)
-                + (T::constant(0.08000000000000002)
+                                                                    + (T::constant(0.020000000000000004)
+                                                                        + (T::constant(0.6000000000000001) + c135 * c202
+                                                                            + c137 * c232 + c139 * c263) + c317 * c385 + c328 * c439
+                                                                        + c333 * c498) + c581 * c666 + c599 * c727 + c611 * c786)
+                                                                + c872 * c961 + c891 * c1022 + c904 * c1081) + c1167 * c1254
+                                                            + c1186 * c1315 + c1199 * c1374) + c1460 * c1549
+                                                        + c1479 * c1610 + c1492 * c1669) + c1752 * c1841
+                                                    + c1771 * c1902 + c1784 * c1961) + c2047 * c2136
+                                                + c2066 * c2197 + c2079 * c2256) + c2342 * c2431
+                                            + c2361 * c2492 + c2374 * c2551) + c2638 * c2727
+                                        + c2657 * c2788 + c2670 * c2847) + c2934 * c3023
+                                    + c2953 * c3084 + c2966 * c3143) + c3230 * c3319
+                                + c3249 * c3380 + c3262 * c3439) + c3526 * c3614
+                            + c3545 * c3675 + c3558 * c3734) + c3821 * c3910
+                        + c3840 * c3971 + c3853 * c4030);
+                let c4084: T = c13 + c25 + c4 * T::constant(0.4) + c372 * c405
+                    + c426 * c459 + c487 * c515 + c544 + c653 * c686 + c714 * c747
+                    + c775 * c803 + T::constant(0.4) * c831 + c948 * c981 + c1009 * c1042
+                    + c1070 * c1098 + T::constant(0.6000000000000001) * c1126
+                    + c1241 * c1274 + c1302 * c1335 + c1363 * c1391
+                    + c1419 * T::constant(0.8) + c1536 * c1569 + c1597 * c1630
+                    + c1658 * c1686 + c1714 + c1828 * c1861 + c1889 * c1922
+                    + c1950 * c1978 + T::constant(1.2) * c2006 + c2123 * c2156
+                    + c2184 * c2217 + c2245 * c2273 + T::constant(1.4) * c2301
+                    + c2418 * c2451 + c2479 * c2512 + c2540 * c2568
+                    + c2596 * T::constant(1.5999999999999999) + c2714 * c2747
+                    + c2775 * c2808 + c2836 * c2864
+                    + c2892 * T::constant(1.7999999999999998) + c3010 * c3043
+                    + c3071 * c3104 + c3132 * c3160
+                    + c3188 * T::constant(1.9999999999999998) + c3306 * c3339
+                    + c3367 * c3400 + c3428 * c3456
+                    + c3484 * T::constant(2.1999999999999997) + c3601 * c3634
+                    + c3662 * c3695 + c3723 * c3751 + c3779 * T::constant(2.4)
+                    + c3897 * c3930 + c3958 * c3991 + c4019 * c4047
+                    + c4075 * T::constant(2.6);
+                let c4086: T = T::constant(0.1)
+                    + (T::constant(0.08000000000000002)
+                        + (T::constant(0.020000000000000004)
+                            + (c312 * c405 + c323 * c459 + c332 * c515) + c576 * c686
+                            + c594 * c747 + c610 * c803
+                            + T::constant(0.04000000000000001) + c867 * c981
+                            + c886 * c1042 + c903 * c1098
+                            + T::constant(0.06000000000000001) + c1162 * c1274
+                            + c1181 * c1335 + c1198 * c1391) + c1455 * c1569
+                        + c1474 * c1630 + c1491 * c1686) + c1747 * c1861 + c1766 * c1922
+                    + c1783 * c1978 + T::constant(0.12) + c2042 * c2156 + c2061 * c2217
+                    + c2078 * c2273 + T::constant(0.13999999999999999) + c2337 * c2451
+                    + c2356 * c2512 + c2373 * c2568 + T::constant(0.16) + c2633 * c2747
+                    + c2652 * c2808 + c2669 * c2864 + T::constant(0.18) + c2929 * c3043
+                    + c2948 * c3104 + c2965 * c3160 + T::constant(0.19999999999999998)
+                    + c3225 * c3339 + c3244 * c3400 + c3261 * c3456
+                    + T::constant(0.21999999999999997) + c3521 * c3634 + c3540 * c3695
+                    + c3557 * c3751 + T::constant(0.24) + c3816 * c3930 + c3835 * c3991
+                    + c3852 * c4047 + T::constant(0.26);
+                let c4087: T = T::constant(0.1)
+                    + (T::constant(0.08000000000000002)
+                        + (T::constant(0.020000000000000004)
+                            + (T::constant(-0.2) + c317 * c405 + c328 * c459
+                                + c333 * c515) + c581 * c686 + c599 * c747 + c611 * c803
+                            + T::constant(0.04000000000000001) + c872 * c981
+                            + c891 * c1042 + c904 * c1098
+                            + T::constant(0.06000000000000001) + c1167 * c1274
+                            + c1186 * c1335 + c1199 * c1391) + c1460 * c1569
+                        + c1479 * c1630 + c1492 * c1686) + c1752 * c1861 + c1771 * c1922
+                    + c1784 * c1978 + T::constant(0.12) + c2047 * c2156 + c2066 * c2217
+                    + c2079 * c2273 + T::constant(0.13999999999999999) + c2342 * c2451
+                    + c2361 * c2512 + c2374 * c2568 + T::constant(0.16) + c2638 * c2747
+                    + c2657 * c2808 + c2670 * c2864 + T::constant(0.18) + c2934 * c3043
+                    + c2953 * c3104 + c2966 * c3160 + T::constant(0.19999999999999998)
+                    + c3230 * c3339 + c3249 * c3400 + c3262 * c3456
+                    + T::constant(0.21999999999999997) + c3526 * c3634 + c3545 * c3695
+                    + c3558 * c3751 + T::constant(0.24) + c3821 * c3930 + c3840 * c3991
+                    + c3853 * c4047 + T::constant(0.26);
+                let c4089: T = T::constant(0.5)
                     + (T::constant(0.020000000000000004)
-                        + (c312 * c405 + c323 * c459 + c332 * c515) + c576 * c686
-                        + c594 * c747 + c610 * c803 + T::constant(0.04000000000000001)
-                        + c867 * c981 + c886 * c1042 + c903 * c1098
-                        + T::constant(0.06000000000000001) + c1162 * c1274
-                        + c1181 * c1335 + c1198 * c1391) + c1455 * c1569 + c1474 * c1630
-                    + c1491 * c1686) + c1747 * c1861 + c1766 * c1922 + c1783 * c1978
-                + T::constant(0.12) + c2042 * c2156 + c2061 * c2217 + c2078 * c2273
-                + T::constant(0.13999999999999999) + c2337 * c2451 + c2356 * c2512
-                + c2373 * c2568 + T::constant(0.16) + c2633 * c2747 + c2652 * c2808
-                + c2669 * c2864 + T::constant(0.18) + c2929 * c3043 + c2948 * c3104
-                + c2965 * c3160 + T::constant(0.19999999999999998) + c3225 * c3339
-                + c3244 * c3400 + c3261 * c3456 + T::constant(0.21999999999999997)
-                + c3521 * c3634 + c3540 * c3695 + c3557 * c3751 + T::constant(0.24)
-                + c3816 * c3930 + c3835 * c3991 + c3852 * c4047 + T::constant(0.26);
-            let c4087: T = T::constant(0.1)
-                + (T::constant(0.08000000000000002)
-                    + (T::constant(0.020000000000000004)
-                        + (T::constant(-0.2) + c317 * c405 + c328 * c459 + c333 * c515)
-                        + c581 * c686 + c599 * c747 + c611 * c803
-                        + T::constant(0.04000000000000001) + c872 * c981 + c891 * c1042
-                        + c904 * c1098 + T::constant(0.06000000000000001) + c1167 * c1274
-                        + c1186 * c1335 + c1199 * c1391) + c1460 * c1569 + c1479 * c1630
-                    + c1492 * c1686) + c1752 * c1861 + c1771 * c1922 + c1784 * c1978
-                + T::constant(0.12) + c2047 * c2156 + c2066 * c2217 + c2079 * c2273
-                + T::constant(0.13999999999999999) + c2342 * c2451 + c2361 * c2512
-                + c2374 * c2568 + T::constant(0.16) + c2638 * c2747 + c2657 * c2808
-                + c2670 * c2864 + T::constant(0.18) + c2934 * c3043 + c2953 * c3104
-                + c2966 * c3160 + T::constant(0.19999999999999998) + c3230 * c3339
-                + c3249 * c3400 + c3262 * c3456 + T::constant(0.21999999999999997)
-                + c3526 * c3634 + c3545 * c3695 + c3558 * c3751 + T::constant(0.24)
-                + c3821 * c3930 + c3840 * c3991 + c3853 * c4047 + T::constant(0.26);
-            let c4089: T = T::constant(0.5)
-                + (T::constant(0.020000000000000004)
-                    + (T::constant(0.4) + c295 * c405 + c297 * c459 + c299 * c515)
-                    + c587 * c686 + c605 * c747 + c613 * c803
-                    + T::constant(0.08000000000000002) + c879 * c981 + c898 * c1042
-                    + c907 * c1098 + T::constant(0.18000000000000005) + c1174 * c1274
-                    + c1193 * c1335 + c1202 * c1391 + T::constant(0.32000000000000006)
-                    + c1467 * c1569 + c1486 * c1630 + c1495 * c1686) + c1759 * c1861
-                + c1778 * c1922 + c1787 * c1978 + T::constant(0.72) + c2054 * c2156
-                + c2073 * c2217 + c2082 * c2273 + T::constant(0.9799999999999999)
-                + c2349 * c2451 + c2368 * c2512 + c2377 * c2568
-                + T::constant(1.2799999999999998) + c2645 * c2747 + c2664 * c2808
-                + c2673 * c2864 + T::constant(1.6199999999999997) + c2941 * c3043
-                + c2960 * c3104 + c2969 * c3160 + T::constant(1.9999999999999996)
-                + c3237 * c3339 + c3256 * c3400 + c3265 * c3456
-                + T::constant(2.4199999999999995) + c3533 * c3634 + c3552 * c3695
-                + c3561 * c3751 + T::constant(2.88) + c3828 * c3930 + c3847 * c3991
-                + c3856 * c4047 + T::constant(3.3800000000000003);
-            qp.h[0][0] = c4078;
-            qp.h[1][0] = c4028;
-            qp.h[0][1] = c4028;
-            qp.h[1][1] = c4029;
-            qp.h[2][0] = c4080;
-            qp.h[0][2] = c4080;
-            qp.h[2][1] = c4036;
-            qp.h[1][2] = c4036;
-            qp.h[2][2] = c4081;
-            qp.h[3][0] = c4042;
-            qp.h[0][3] = c4042;
-            qp.h[3][1] = c4043;
-            qp.h[1][3] = c4043;
-            qp.h[3][2] = c4045;
-            qp.h[2][3] = c4045;
-            qp.h[3][3] = c4046;
-            qp.h[4][0] = c4086;
-            qp.h[0][4] = c4086;
-            qp.h[4][1] = c4053;
-            qp.h[1][4] = c4053;
-            qp.h[4][2] = c4087;
-            qp.h[2][4] = c4087;
-            qp.h[4][3] = c4057;
-            qp.h[3][4] = c4057;
-            qp.h[4][4] = c4089;
-            qp.h[5][0] = c4064;
-            qp.h[0][5] = c4064;
-            qp.h[5][1] = c4066;
-            qp.h[1][5] = c4066;
-            qp.h[5][2] = c4068;
-            qp.h[2][5] = c4068;
-            qp.h[5][3] = c4070;
-            qp.h[3][5] = c4070;
-            qp.h[5][4] = c4072;
-            qp.h[4][5] = c4072;
-            qp.h[5][5] = c4074;
-            qp.g[0] = c4077;
-            qp.g[1] = c4026;
-            qp.g[2] = c4079;
-            qp.g[3] = c4040;
-            qp.g[4] = c4084;
-            qp.g[5] = c4062;
-        }
-    }
-    #[inline(always)]
-    fn bounds(
-        &self,
-        qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 2usize>,
-        reference: &BicycleReference<T>,
-        params: &BicycleParams<T>,
-    ) {
-        let p = params.scalars();
-        let uprev = reference.previous_input.to_array();
-        let lo: [T; 2usize] = [T::constant(-2.0), T::constant(-0.5)];
-        let hi: [T; 2usize] = [T::constant(2.0), T::constant(0.5)];
-        for j in 0..3usize {
-            for i in 0..2usize {
-                qp.lb[j * 2usize + i] = lo[i];
-                qp.ub[j * 2usize + i] = hi[i];
+                        + (T::constant(0.4) + c295 * c405 + c297 * c459 + c299 * c515)
+                        + c587 * c686 + c605 * c747 + c613 * c803
+                        + T::constant(0.08000000000000002) + c879 * c981 + c898 * c1042
+                        + c907 * c1098 + T::constant(0.18000000000000005) + c1174 * c1274
+                        + c1193 * c1335 + c1202 * c1391
+                        + T::constant(0.32000000000000006) + c1467 * c1569
+                        + c1486 * c1630 + c1495 * c1686) + c1759 * c1861 + c1778 * c1922
+                    + c1787 * c1978 + T::constant(0.72) + c2054 * c2156 + c2073 * c2217
+                    + c2082 * c2273 + T::constant(0.9799999999999999) + c2349 * c2451
+                    + c2368 * c2512 + c2377 * c2568 + T::constant(1.2799999999999998)
+                    + c2645 * c2747 + c2664 * c2808 + c2673 * c2864
+                    + T::constant(1.6199999999999997) + c2941 * c3043 + c2960 * c3104
+                    + c2969 * c3160 + T::constant(1.9999999999999996) + c3237 * c3339
+                    + c3256 * c3400 + c3265 * c3456 + T::constant(2.4199999999999995)
+                    + c3533 * c3634 + c3552 * c3695 + c3561 * c3751 + T::constant(2.88)
+                    + c3828 * c3930 + c3847 * c3991 + c3856 * c4047
+                    + T::constant(3.3800000000000003);
+                qp.h[0][0] = c4078;
+                qp.h[1][0] = c4028;
+                qp.h[0][1] = c4028;
+                qp.h[1][1] = c4029;
+                qp.h[2][0] = c4080;
+                qp.h[0][2] = c4080;
+                qp.h[2][1] = c4036;
+                qp.h[1][2] = c4036;
+                qp.h[2][2] = c4081;
+                qp.h[3][0] = c4042;
+                qp.h[0][3] = c4042;
+                qp.h[3][1] = c4043;
+                qp.h[1][3] = c4043;
+                qp.h[3][2] = c4045;
+                qp.h[2][3] = c4045;
+                qp.h[3][3] = c4046;
+                qp.h[4][0] = c4086;
+                qp.h[0][4] = c4086;
+                qp.h[4][1] = c4053;
+                qp.h[1][4] = c4053;
+                qp.h[4][2] = c4087;
+                qp.h[2][4] = c4087;
+                qp.h[4][3] = c4057;
+                qp.h[3][4] = c4057;
+                qp.h[4][4] = c4089;
+                qp.h[5][0] = c4064;
+                qp.h[0][5] = c4064;
+                qp.h[5][1] = c4066;
+                qp.h[1][5] = c4066;
+                qp.h[5][2] = c4068;
+                qp.h[2][5] = c4068;
+                qp.h[5][3] = c4070;
+                qp.h[3][5] = c4070;
+                qp.h[5][4] = c4072;
+                qp.h[4][5] = c4072;
+                qp.h[5][5] = c4074;
+                qp.g[0] = c4077;
+                qp.g[1] = c4026;
+                qp.g[2] = c4079;
+                qp.g[3] = c4040;
+                qp.g[4] = c4084;
+                qp.g[5] = c4062;
             }
         }
-        qp.lb[1usize] = ::mpc_runtime::Real::max(
-            qp.lb[1usize],
-            uprev[1usize] + T::constant(-0.3),
-        );
-        for j in 1..3usize {
-            qp.lba[0usize + (j - 1) * 1usize + 0usize] = T::constant(-0.3);
-        }
-        qp.ub[1usize] = ::mpc_runtime::Real::min(
-            qp.ub[1usize],
-            uprev[1usize] + T::constant(0.3),
-        );
-        for j in 1..3usize {
-            qp.uba[0usize + (j - 1) * 1usize + 0usize] = T::constant(0.3);
-        }
-    }
-    fn increment_limits(params: &BicycleParams<T>) -> [(T, T); 2usize] {
-        let p = params.scalars();
-        let (lo, hi): ([T; 2usize], [T; 2usize]) = (
-            [-<T as ::mpc_runtime::Real>::INFINITY, T::constant(-0.3)],
-            [<T as ::mpc_runtime::Real>::INFINITY, T::constant(0.3)],
-        );
-        ::core::array::from_fn(|i| (lo[i], hi[i]))
-    }
-    fn value_and_gradient(
-        &mut self,
-        moves: &[[T; 2usize]; 3usize],
-        state: &BicycleState<T>,
-        reference: &BicycleReference<T>,
-        params: &BicycleParams<T>,
-    ) -> Result<(T, [[T; 2usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
-        };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..15usize {
-            let (next, jac) = Bicycle::linearize(
-                &self.xbar[k],
-                &moves[k.min(2usize)],
-                &p,
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 2usize>,
+            reference: &BicycleReference<T>,
+            params: &BicycleParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 2usize] = [T::constant(-2.0), T::constant(-0.5)];
+            let hi: [T; 2usize] = [T::constant(2.0), T::constant(0.5)];
+            for j in 0..3usize {
+                for i in 0..2usize {
+                    qp.lb[j * 2usize + i] = lo[i];
+                    qp.ub[j * 2usize + i] = hi[i];
+                }
+            }
+            qp.lb[1usize] = ::mpc_runtime::Real::max(
+                qp.lb[1usize],
+                uprev[1usize] + T::constant(-0.3),
             );
-            self.jac[k] = jac;
-            let (obs, obs_jac) = Bicycle::observe(&next, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(5.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(5.0) * e * e;
-            let e = obs[2usize] - reference.track[k][2usize];
-            cost += T::constant(1.0) * e * e;
-            let e = obs[3usize] - reference.track[k][3usize];
-            cost += T::constant(1.0) * e * e;
-            finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
-                & finite(&obs_jac);
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            self.xbar[k + 1] = next;
+            for j in 1..3usize {
+                qp.lba[0usize + (j - 1) * 1usize + 0usize] = T::constant(-0.3);
+            }
+            qp.ub[1usize] = ::mpc_runtime::Real::min(
+                qp.ub[1usize],
+                uprev[1usize] + T::constant(0.3),
+            );
+            for j in 1..3usize {
+                qp.uba[0usize + (j - 1) * 1usize + 0usize] = T::constant(0.3);
+            }
         }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+        fn increment_limits(params: &BicycleParams<T>) -> [(T, T); 2usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 2usize], [T; 2usize]) = (
+                [-<T as ::mpc_runtime::Real>::INFINITY, T::constant(-0.3)],
+                [<T as ::mpc_runtime::Real>::INFINITY, T::constant(0.3)],
+            );
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
         }
-        let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
-        let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
-        for k in (0..15usize).rev() {
-            let obs = &self.obs[k];
-            let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
-            dy[0usize] += T::constant(10.0) * (obs[0usize] - reference.track[k][0usize]);
-            dy[1usize] += T::constant(10.0) * (obs[1usize] - reference.track[k][1usize]);
-            dy[2usize] += T::constant(2.0) * (obs[2usize] - reference.track[k][2usize]);
-            dy[3usize] += T::constant(2.0) * (obs[3usize] - reference.track[k][3usize]);
-            let c: [[T; 4usize]; 4usize] = [
-                [T::constant(1.0), T::constant(0.0), T::constant(0.0), T::constant(0.0)],
-                [T::constant(0.0), T::constant(1.0), T::constant(0.0), T::constant(0.0)],
-                [T::constant(0.0), T::constant(0.0), T::constant(1.0), T::constant(0.0)],
-                [T::constant(0.0), T::constant(0.0), T::constant(0.0), T::constant(1.0)],
-            ];
-            for o in 0..4usize {
-                for i in 0..4usize {
-                    lambda[i] += dy[o] * c[o][i];
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 2usize]; 3usize],
+            state: &BicycleState<T>,
+            reference: &BicycleReference<T>,
+            params: &BicycleParams<T>,
+        ) -> Result<(T, [[T; 2usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..15usize {
+                let (next, jac) = Bicycle::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(2usize)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = Bicycle::observe(&next, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(5.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(5.0) * e * e;
+                let e = obs[2usize] - reference.track[k][2usize];
+                cost += T::constant(1.0) * e * e;
+                let e = obs[3usize] - reference.track[k][3usize];
+                cost += T::constant(1.0) * e * e;
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+            for k in (0..15usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+                dy[0usize]
+                    += T::constant(10.0) * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += T::constant(10.0) * (obs[1usize] - reference.track[k][1usize]);
+                dy[2usize]
+                    += T::constant(2.0) * (obs[2usize] - reference.track[k][2usize]);
+                dy[3usize]
+                    += T::constant(2.0) * (obs[3usize] - reference.track[k][3usize]);
+                let c: [[T; 4usize]; 4usize] = [
+                    [
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(1.0),
+                    ],
+                ];
+                for o in 0..4usize {
+                    for i in 0..4usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                let b: [[T; 2usize]; 4usize] = [
+                    [self.jac[k][5usize], self.jac[k][6usize]],
+                    [self.jac[k][7usize], self.jac[k][8usize]],
+                    [self.jac[k][9usize], self.jac[k][10usize]],
+                    [T::constant(0.1), T::constant(0.0)],
+                ];
+                let m = k.min(2usize);
+                for i in 0..2usize {
+                    for r in 0..4usize {
+                        grad[m * 2usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 4usize]; 4usize] = [
+                    [
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        self.jac[k][0usize],
+                        self.jac[k][1usize],
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        self.jac[k][2usize],
+                        self.jac[k][3usize],
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        self.jac[k][4usize],
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(1.0),
+                    ],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..4usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 2usize + 0usize]
+                    += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.2) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.2) * (moves[j][0usize] - previous);
                 }
             }
-            let b: [[T; 2usize]; 4usize] = [
-                [self.jac[k][5usize], self.jac[k][6usize]],
-                [self.jac[k][7usize], self.jac[k][8usize]],
-                [self.jac[k][9usize], self.jac[k][10usize]],
-                [T::constant(0.1), T::constant(0.0)],
-            ];
-            let m = k.min(2usize);
-            for i in 0..2usize {
-                for r in 0..4usize {
-                    grad[m * 2usize + i] += b[r][i] * lambda[r];
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 2usize + 1usize]
+                    += T::constant(1.0) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.2) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.2) * (moves[j][1usize] - previous);
                 }
             }
-            let a: [[T; 4usize]; 4usize] = [
-                [
-                    T::constant(1.0),
-                    T::constant(0.0),
-                    self.jac[k][0usize],
-                    self.jac[k][1usize],
-                ],
-                [
-                    T::constant(0.0),
-                    T::constant(1.0),
-                    self.jac[k][2usize],
-                    self.jac[k][3usize],
-                ],
-                [
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(1.0),
-                    self.jac[k][4usize],
-                ],
-                [T::constant(0.0), T::constant(0.0), T::constant(0.0), T::constant(1.0)],
-            ];
-            lambda = ::core::array::from_fn(|i| {
-                let mut s = <T as ::mpc_runtime::Real>::ZERO;
-                for r in 0..4usize {
-                    s += a[r][i] * lambda[r];
-                }
-                s
-            });
-        }
-        for j in 0..3usize {
-            let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            grad[j * 2usize + 0usize]
-                += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
-                    + T::constant(0.2) * (moves[j][0usize] - previous);
-            if j > 0 {
-                grad[(j - 1) * 2usize + 0usize]
-                    -= T::constant(0.2) * (moves[j][0usize] - previous);
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.1) * d * d;
             }
-        }
-        for j in 0..3usize {
-            let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            grad[j * 2usize + 1usize]
-                += T::constant(1.0) * (moves[j][1usize] - uref[1usize])
-                    + T::constant(0.2) * (moves[j][1usize] - previous);
-            if j > 0 {
-                grad[(j - 1) * 2usize + 1usize]
-                    -= T::constant(0.2) * (moves[j][1usize] - previous);
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.5) * e * e + T::constant(0.1) * d * d;
             }
-        }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.1) * d * d;
-        }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost += T::constant(0.5) * e * e + T::constant(0.1) * d * d;
-        }
-        if !finite(&grad) {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        Ok((
-            cost,
-            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i])),
-        ))
-    }
-    #[inline(always)]
-    fn predict(
-        moves: &[[T; 2usize]; 3usize],
-        state: &BicycleState<T>,
-        reference: &BicycleReference<T>,
-        params: &BicycleParams<T>,
-    ) -> (T, [[T; 4usize]; 15usize]) {
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut x = state.to_array();
-        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 15usize];
-        for k in 0..15usize {
-            x = Bicycle::step(&x, &moves[k.min(2usize)], &p);
-            states[k] = x;
-            let obs = Bicycle::observed(&x, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(5.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(5.0) * e * e;
-            let e = obs[2usize] - reference.track[k][2usize];
-            cost += T::constant(1.0) * e * e;
-            let e = obs[3usize] - reference.track[k][3usize];
-            cost += T::constant(1.0) * e * e;
-        }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.1) * d * d;
-        }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost += T::constant(0.5) * e * e + T::constant(0.1) * d * d;
-        }
-        (cost, states)
-    }
-    fn states(&self) -> [[T; 4usize]; 15usize] {
-        ::core::array::from_fn(|k| self.xbar[k + 1])
-    }
-}
-impl Bicycle {
-    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-    pub fn new() -> Self {
-        Self::default()
-    }
-    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing), counted in the macro (a penalty over an array for
-    /// one entry).
-    pub const GENERATED_OPERATIONS: usize = 8983usize;
-    /// Arithmetic operations of one adjoint gradient with the objective (the
-    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
-    pub const GRADIENT_OPERATIONS: usize = 7068usize;
-    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
-    pub const OBJECTIVE_OPERATIONS: usize = 1806usize;
-    /// Whether the condensing code is unrolled over the stages (else a loop).
-    pub const UNROLLED: bool = true;
-}
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for Bicycle<T> {
-    fn default() -> Self {
-        Self {
-            solver: ::mpc_runtime::__private::Solver::new(BicycleKernels::default()),
-        }
-    }
-}
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Bicycle<T> {
-    /// Forgets the previous solution: the next solve starts cold, from zero moves.
-    pub fn reset(&mut self) {
-        self.solver.reset();
-    }
-    /// The moves of the last successful solve.
-    pub fn moves(&self) -> [BicycleInput<T>; 3usize] {
-        self.solver.moves().map(BicycleInput::from_array)
-    }
-    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
-    pub fn start_moves(&self) -> [BicycleInput<T>; 3usize] {
-        self.solver.start_moves().map(BicycleInput::from_array)
-    }
-    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
-    pub fn set_moves(&mut self, moves: &[BicycleInput<T>; 3usize]) {
-        self.solver.set_start(moves.map(|m| m.to_array()));
-    }
-    /// The QP of the last linearisation (the tests compare it with the witness's); after
-    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
-    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 2usize> {
-        self.solver.qp()
-    }
-    /// The QP a solve would build at `moves`: the model linearised and condensed along
-    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
-    /// at the iterate before its answer when it stopped on the gradient alone).
-    /// Changes the linearisation, not the moves or the warm start.
-    pub fn qp_at(
-        &mut self,
-        state: &BicycleState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &BicycleReference<T>,
-        params: &BicycleParams<T>,
-    ) -> Result<
-        &::mpc_runtime::qp::QpProblem<T, 6usize, 2usize>,
-        ::mpc_runtime::mpc::SolveError,
-    > {
-        self.solver.qp_at(moves, state, reference, params)
-    }
-    /// The objective of `moves` from `state`: the cost of the declared problem with
-    /// the model simulated, the soft bounds' slacks at their smallest (the
-    /// violations), and the penalties summed over their arrays' entries.
-    pub fn objective(
-        state: &BicycleState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &BicycleReference<T>,
-        params: &BicycleParams<T>,
-    ) -> T {
-        <BicycleKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            2usize,
-            3usize,
-            6usize,
-            2usize,
-        >>::predict(moves, state, reference, params)
-            .0
-    }
-    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
-    /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack), by the adjoint: one pass simulating `moves` with
-    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
-    /// gradient back. Overwrites the controller's linearisation (not its moves).
-    pub fn objective_gradient(
-        &mut self,
-        state: &BicycleState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &BicycleReference<T>,
-        params: &BicycleParams<T>,
-    ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
-        <BicycleKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            2usize,
-            3usize,
-            6usize,
-            2usize,
-        >>::check(state, reference, params)?;
-        let (_, grad) = <BicycleKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            2usize,
-            3usize,
-            6usize,
-            2usize,
-        >>::value_and_gradient(
-            &mut self.solver.kernels,
-            moves,
-            state,
-            reference,
-            params,
-        )?;
-        let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
-        flat.copy_from_slice(grad.as_flattened());
-        Ok(flat)
-    }
-    ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    pub fn solve(
-        &mut self,
-        state: &BicycleState<T>,
-        reference: &BicycleReference<T>,
-        params: &BicycleParams<T>,
-    ) -> Result<BicycleStep<T>, ::mpc_runtime::mpc::SolveError> {
-        self.solver
-            .solve_once(::mpc_runtime::mpc::WarmStart::Shift, state, reference, params)
-            .map(::mpc_runtime::__private::step)
-    }
-}
-#[allow(clippy::identity_op)]
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ::mpc_runtime::mpc::Controller<T>
-for Bicycle<T> {
-    fn solve_flat(
-        &mut self,
-        a: &::mpc_runtime::mpc::Arguments<'_, T>,
-        decision: &mut [T],
-    ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
-        let lengths = [
-            (a.state.len(), 4usize),
-            (a.track.len(), 60usize),
-            (a.input_reference.len(), 2usize),
-            (a.previous_input.len(), 2usize),
-            (a.params.len(), 0usize),
-            (decision.len(), 6usize),
-        ];
-        if lengths.iter().any(|(got, want)| got != want) {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        let reference = BicycleReference {
-            track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
-                a.track[k * 4usize + c]
-            })),
-            input: BicycleInput::from_array(
-                ::core::array::from_fn(|i| a.input_reference[i]),
-            ),
-            previous_input: BicycleInput::from_array(
-                ::core::array::from_fn(|i| a.previous_input[i]),
-            ),
-        };
-        let state = BicycleState::from_array(::core::array::from_fn(|i| a.state[i]));
-        let params = BicycleParams::from_scalars(
-            ::core::array::from_fn(|i| a.params[i]),
-        );
-        if !a.arrays.is_empty() {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        let step = self.solve(&state, &reference, &params)?;
-        for (j, m) in step.moves.iter().enumerate() {
-            for (i, v) in m.to_array().iter().enumerate() {
-                decision[j * 2usize + i] = *v;
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
             }
-        }
-        for (s, v) in step.slacks.iter().enumerate() {
-            decision[6usize + s] = *v;
-        }
-        Ok(::mpc_runtime::mpc::Outcome {
-            status: step.status,
-            iterations: step.iterations,
-            qp_iterations: step.qp_iterations,
-            kkt_residual: step.kkt_residual,
-            objective: step.objective,
-            step_length: step.step_length,
-        })
-    }
-    fn set_moves_flat(
-        &mut self,
-        moves: &[T],
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
-        if moves.len() != 6usize {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        self.solver
-            .set_start(
+            Ok((
+                cost,
                 ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
-                    moves[j * 2usize + i]
+                    grad[j * 2usize + i]
                 })),
+            ))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 2usize]; 3usize],
+            state: &BicycleState<T>,
+            reference: &BicycleReference<T>,
+            params: &BicycleParams<T>,
+        ) -> (T, [[T; 4usize]; 15usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 15usize];
+            for k in 0..15usize {
+                x = Bicycle::step(&x, &moves[k.min(2usize)], &p);
+                states[k] = x;
+                let obs = Bicycle::observed(&x, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(5.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(5.0) * e * e;
+                let e = obs[2usize] - reference.track[k][2usize];
+                cost += T::constant(1.0) * e * e;
+                let e = obs[3usize] - reference.track[k][3usize];
+                cost += T::constant(1.0) * e * e;
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.1) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.5) * e * e + T::constant(0.1) * d * d;
+            }
+            (cost, states)
+        }
+        fn states(&self) -> [[T; 4usize]; 15usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl Bicycle {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 8983usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 7068usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 1806usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = true;
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for Bicycle<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private::Solver::new(BicycleKernels::default()),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Bicycle<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [BicycleInput<T>; 3usize] {
+            self.solver.moves().map(BicycleInput::from_array)
+        }
+        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        pub fn start_moves(&self) -> [BicycleInput<T>; 3usize] {
+            self.solver.start_moves().map(BicycleInput::from_array)
+        }
+        ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+        pub fn set_moves(&mut self, moves: &[BicycleInput<T>; 3usize]) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 2usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &BicycleState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &BicycleReference<T>,
+            params: &BicycleParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 6usize, 2usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &BicycleState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &BicycleReference<T>,
+            params: &BicycleParams<T>,
+        ) -> T {
+            <BicycleKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                6usize,
+                2usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &BicycleState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &BicycleReference<T>,
+            params: &BicycleParams<T>,
+        ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
+            <BicycleKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                6usize,
+                2usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <BicycleKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                6usize,
+                2usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &BicycleState<T>,
+            reference: &BicycleReference<T>,
+            params: &BicycleParams<T>,
+        ) -> Result<BicycleStep<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_once(
+                    ::mpc_runtime::mpc::WarmStart::Shift,
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for Bicycle<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 4usize),
+                (a.track.len(), 60usize),
+                (a.input_reference.len(), 2usize),
+                (a.previous_input.len(), 2usize),
+                (a.params.len(), 0usize),
+                (decision.len(), 6usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = BicycleReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 4usize + c]
+                })),
+                input: BicycleInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: BicycleInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = BicycleState::from_array(::core::array::from_fn(|i| a.state[i]));
+            let params = BicycleParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
             );
-        Ok(())
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 2usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[6usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 6usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 2usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn reset(&mut self) {
+            Bicycle::reset(self)
+        }
     }
-    fn reset(&mut self) {
-        Bicycle::reset(self)
-    }
-}
+};

@@ -22,97 +22,26 @@ pub struct DiffDrive<T = f64> {
 ///The states of [`DiffDrive`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct DiffDriveState<S = f64> {
-    #[allow(missing_docs)]
+    ///State `x`.
     pub x: S,
-    #[allow(missing_docs)]
+    ///State `y`.
     pub y: S,
-    #[allow(missing_docs)]
+    ///State `theta`.
     pub theta: S,
-}
-impl<S: Copy> DiffDriveState<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 3usize] {
-        [self.x, self.y, self.theta]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 3usize]) -> Self {
-        Self {
-            x: values[0usize],
-            y: values[1usize],
-            theta: values[2usize],
-        }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize> for DiffDriveState<S> {
-    fn to_array(&self) -> [S; 3usize] {
-        DiffDriveState::to_array(self)
-    }
-    fn from_array(values: [S; 3usize]) -> Self {
-        DiffDriveState::from_array(values)
-    }
 }
 ///The inputs of [`DiffDrive`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct DiffDriveInput<S = f64> {
-    #[allow(missing_docs)]
+    ///Input `wl`.
     pub wl: S,
-    #[allow(missing_docs)]
+    ///Input `wr`.
     pub wr: S,
-}
-impl<S: Copy> DiffDriveInput<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 2usize] {
-        [self.wl, self.wr]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 2usize]) -> Self {
-        Self {
-            wl: values[0usize],
-            wr: values[1usize],
-        }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for DiffDriveInput<S> {
-    fn to_array(&self) -> [S; 2usize] {
-        DiffDriveInput::to_array(self)
-    }
-    fn from_array(values: [S; 2usize]) -> Self {
-        DiffDriveInput::from_array(values)
-    }
 }
 ///The run-time parameters of [`DiffDrive`], given at each solve.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DiffDriveParams<S = f64> {
     #[doc(hidden)]
     pub _scalar: ::core::marker::PhantomData<S>,
-}
-impl<S: Copy + Default> Default for DiffDriveParams<S> {
-    fn default() -> Self {
-        Self {
-            _scalar: ::core::marker::PhantomData,
-        }
-    }
-}
-impl<S: Copy> DiffDriveParams<S> {
-    /// The scalar parameters in declaration order.
-    pub fn scalars(&self) -> [S; 0usize] {
-        []
-    }
-}
-impl<S: Copy + Default> DiffDriveParams<S> {
-    /// Parameters with these scalars (in declaration order) and empty arrays.
-    #[allow(unused_variables)]
-    pub fn from_scalars(values: [S; 0usize]) -> Self {
-        Self { ..Default::default() }
-    }
-}
-impl<S: ::mpc_runtime::Real> DiffDriveParams<S> {
-    /// Whether every scalar and every entry in use is finite.
-    pub fn is_finite(&self) -> bool {
-        self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
-    }
 }
 ///What [`DiffDrive`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..20`), over the columns `[x, y, theta]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -124,24 +53,6 @@ pub struct DiffDriveReference<S = f64> {
     /// The input applied before this step: the increments' starting point.
     pub previous_input: DiffDriveInput<S>,
 }
-impl<S: Copy + Default> Default for DiffDriveReference<S> {
-    fn default() -> Self {
-        Self {
-            track: [[S::default(); 3usize]; 20usize],
-            input: Default::default(),
-            previous_input: Default::default(),
-        }
-    }
-}
-impl<S: Copy + Default> DiffDriveReference<S> {
-    /// The same reference row at every stage.
-    pub fn constant(row: [S; 3usize]) -> Self {
-        Self {
-            track: [row; 20usize],
-            ..Default::default()
-        }
-    }
-}
 ///The answer of [`DiffDrive::solve`].
 pub type DiffDriveStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
@@ -150,309 +61,6 @@ pub type DiffDriveStep<T = f64> = ::mpc_runtime::mpc::Step<
     3usize,
     0usize,
 >;
-impl DiffDrive {
-    /// Number of states.
-    pub const STATES: usize = 3usize;
-    /// Number of inputs.
-    pub const INPUTS: usize = 2usize;
-    /// Number of scalar run-time parameters.
-    pub const PARAMS: usize = 0usize;
-    /// Prediction horizon `Np`.
-    pub const HORIZON: usize = 20usize;
-    /// Control moves `Nc` (the last one held to `Np`).
-    pub const MOVES: usize = 3usize;
-    /// Columns of the reference window.
-    pub const REFERENCE: usize = 3usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 0usize;
-    /// Slack variables (one per soft bound, side and stage).
-    pub const SLACKS: usize = 0usize;
-    /// Variables of the condensed QP: the moves, then the slacks.
-    pub const QP_VARIABLES: usize = 6usize;
-    /// General rows of the condensed QP: the soft rows, then the increment rows.
-    pub const QP_ROWS: usize = 4usize;
-    ///The declared continuous dynamics: `x' = f(x, u, p)`.
-    #[allow(unused_variables, clippy::all)]
-    pub fn dynamics<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        u: &[S; 2usize],
-        p: &[S; 0usize],
-    ) -> [S; 3usize] {
-        let t2: S = x[2];
-        let t3: S = u[0];
-        let t4: S = u[1];
-        let t11: S = (t3 + t4) * S::constant(0.025);
-        let t15: S = S::constant(0.05) * (t4 - t3) / S::constant(0.3);
-        let t17: S = t11 * ::mpc_runtime::Scalar::cos(t2);
-        let t19: S = t11 * ::mpc_runtime::Scalar::sin(t2);
-        [t17, t19, t15]
-    }
-    /// The discrete model over one sample: the declared dynamics, discretised.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn step<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        u: &[S; 2usize],
-        p: &[S; 0usize],
-    ) -> [S; 3usize] {
-        let t2: S = x[2];
-        let t3: S = u[0];
-        let t4: S = u[1];
-        let t11: S = (t3 + t4) * S::constant(0.025);
-        let t15: S = S::constant(0.05) * (t4 - t3) / S::constant(0.3);
-        let t24: S = S::constant(0.025) * t15;
-        let t25: S = t2 + t24;
-        let t27: S = t11 * ::mpc_runtime::Scalar::cos(t25);
-        let t29: S = t11 * ::mpc_runtime::Scalar::sin(t25);
-        let t38: S = S::constant(0.05) * t15;
-        let t39: S = t2 + t38;
-        let t61: S = S::constant(0.008333333333333333)
-            * (t15 + (t15 + S::constant(2.0) * (t15 + t15)));
-        let t62: S = t2 + t61;
-        let t71: S = t24 + t62;
-        let t73: S = t11 * ::mpc_runtime::Scalar::cos(t71);
-        let t75: S = t11 * ::mpc_runtime::Scalar::sin(t71);
-        let t84: S = t38 + t62;
-        let t94: S = x[0]
-            + (t11 * ::mpc_runtime::Scalar::cos(t39)
-                + (t11 * ::mpc_runtime::Scalar::cos(t2)
-                    + S::constant(2.0) * (t27 + t27)))
-                * S::constant(0.008333333333333333)
-            + S::constant(0.008333333333333333)
-                * (t11 * ::mpc_runtime::Scalar::cos(t84)
-                    + (t11 * ::mpc_runtime::Scalar::cos(t62)
-                        + S::constant(2.0) * (t73 + t73)));
-        let t100: S = x[1]
-            + S::constant(0.008333333333333333)
-                * (t11 * ::mpc_runtime::Scalar::sin(t39)
-                    + (t11 * ::mpc_runtime::Scalar::sin(t2)
-                        + S::constant(2.0) * (t29 + t29)))
-            + S::constant(0.008333333333333333)
-                * (t11 * ::mpc_runtime::Scalar::sin(t84)
-                    + (t11 * ::mpc_runtime::Scalar::sin(t62)
-                        + S::constant(2.0) * (t75 + t75)));
-        let t101: S = t61 + t62;
-        [t94, t100, t101]
-    }
-    /// The declared outputs.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn outputs<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        p: &[S; 0usize],
-    ) -> [S; 0usize] {
-        []
-    }
-    ///The step and its Jacobian's 6 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn linearize<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        u: &[S; 2usize],
-        p: &[S; 0usize],
-    ) -> ([S; 3usize], [S; 6usize]) {
-        let t2: S = x[2];
-        let t3: S = u[0];
-        let t4: S = u[1];
-        let t11: S = (t3 + t4) * S::constant(0.025);
-        let t15: S = S::constant(0.05) * (t4 - t3) / S::constant(0.3);
-        let t16: S = ::mpc_runtime::Scalar::cos(t2);
-        let t18: S = ::mpc_runtime::Scalar::sin(t2);
-        let t24: S = S::constant(0.025) * t15;
-        let t25: S = t2 + t24;
-        let t26: S = ::mpc_runtime::Scalar::cos(t25);
-        let t27: S = t11 * t26;
-        let t28: S = ::mpc_runtime::Scalar::sin(t25);
-        let t29: S = t11 * t28;
-        let t38: S = S::constant(0.05) * t15;
-        let t39: S = t2 + t38;
-        let t40: S = ::mpc_runtime::Scalar::cos(t39);
-        let t42: S = ::mpc_runtime::Scalar::sin(t39);
-        let t49: S = (t11 * t40 + (t11 * t16 + S::constant(2.0) * (t27 + t27)))
-            * S::constant(0.008333333333333333);
-        let t61: S = S::constant(0.008333333333333333)
-            * (t15 + (t15 + S::constant(2.0) * (t15 + t15)));
-        let t62: S = t2 + t61;
-        let t63: S = ::mpc_runtime::Scalar::cos(t62);
-        let t65: S = ::mpc_runtime::Scalar::sin(t62);
-        let t71: S = t24 + t62;
-        let t72: S = ::mpc_runtime::Scalar::cos(t71);
-        let t73: S = t11 * t72;
-        let t74: S = ::mpc_runtime::Scalar::sin(t71);
-        let t75: S = t11 * t74;
-        let t84: S = t38 + t62;
-        let t85: S = ::mpc_runtime::Scalar::cos(t84);
-        let t87: S = ::mpc_runtime::Scalar::sin(t84);
-        let t93: S = S::constant(0.008333333333333333)
-            * (t11 * t85 + (t11 * t63 + S::constant(2.0) * (t73 + t73)));
-        let t94: S = x[0] + t49 + t93;
-        let t100: S = x[1]
-            + S::constant(0.008333333333333333)
-                * (t11 * t42 + (t11 * t18 + S::constant(2.0) * (t29 + t29)))
-            + S::constant(0.008333333333333333)
-                * (t11 * t87 + (t11 * t65 + S::constant(2.0) * (t75 + t75)));
-        let t101: S = t61 + t62;
-        let t107: S = -t28;
-        let t108: S = t11 * t107;
-        let t111: S = -t42;
-        let t118: S = -t65;
-        let t123: S = -t74;
-        let t124: S = t11 * t123;
-        let t131: S = -t87;
-        let t138: S = S::constant(0.008333333333333333)
-            * (t11 * t111 + (t11 * -t18 + S::constant(2.0) * (t108 + t108)))
-            + S::constant(0.008333333333333333)
-                * (t11 * t131 + (t11 * t118 + S::constant(2.0) * (t124 + t124)));
-        let t139: S = t49 + t93;
-        let t143: S = S::constant(0.025) * t16;
-        let t144: S = S::constant(0.025) * t18;
-        let t150: S = S::constant(0.025) * t26;
-        let t152: S = t150 + t11 * (t107 * S::constant(-0.0041666666666666675));
-        let t154: S = S::constant(0.025) * t28;
-        let t156: S = t154 + t11 * (t26 * S::constant(-0.0041666666666666675));
-        let t163: S = S::constant(0.025) * t40;
-        let t167: S = S::constant(0.025) * t42;
-        let t185: S = S::constant(0.025) * t63;
-        let t189: S = S::constant(0.025) * t65;
-        let t198: S = S::constant(0.025) * t72;
-        let t200: S = t198 + t11 * (t123 * S::constant(-0.012500000000000002));
-        let t202: S = S::constant(0.025) * t74;
-        let t204: S = t202 + t11 * (t72 * S::constant(-0.012500000000000002));
-        let t215: S = S::constant(0.025) * t85;
-        let t219: S = S::constant(0.025) * t87;
-        let t227: S = S::constant(0.008333333333333333)
-            * (t163 + t11 * (t111 * S::constant(-0.008333333333333335))
-                + (t143 + S::constant(2.0) * (t152 + t152)))
-            + S::constant(0.008333333333333333)
-                * (t215 + t11 * (t131 * S::constant(-0.01666666666666667))
-                    + (t185 + t11 * (t118 * S::constant(-0.008333333333333335))
-                        + S::constant(2.0) * (t200 + t200)));
-        let t233: S = S::constant(0.008333333333333333)
-            * (t167 + t11 * (t40 * S::constant(-0.008333333333333335))
-                + (t144 + S::constant(2.0) * (t156 + t156)))
-            + S::constant(0.008333333333333333)
-                * (t219 + t11 * (t85 * S::constant(-0.01666666666666667))
-                    + (t189 + t11 * (t63 * S::constant(-0.008333333333333335))
-                        + S::constant(2.0) * (t204 + t204)));
-        let t238: S = t150 + t11 * (t107 * S::constant(0.0041666666666666675));
-        let t241: S = t154 + t11 * (t26 * S::constant(0.0041666666666666675));
-        let t280: S = t198 + t11 * (t123 * S::constant(0.012500000000000002));
-        let t283: S = t202 + t11 * (t72 * S::constant(0.012500000000000002));
-        let t304: S = S::constant(0.008333333333333333)
-            * (t163 + t11 * (t111 * S::constant(0.008333333333333335))
-                + (t143 + S::constant(2.0) * (t238 + t238)))
-            + S::constant(0.008333333333333333)
-                * (t215 + t11 * (t131 * S::constant(0.01666666666666667))
-                    + (t185 + t11 * (t118 * S::constant(0.008333333333333335))
-                        + S::constant(2.0) * (t280 + t280)));
-        let t310: S = S::constant(0.008333333333333333)
-            * (t167 + t11 * (t40 * S::constant(0.008333333333333335))
-                + (t144 + S::constant(2.0) * (t241 + t241)))
-            + S::constant(0.008333333333333333)
-                * (t219 + t11 * (t85 * S::constant(0.01666666666666667))
-                    + (t189 + t11 * (t63 * S::constant(0.008333333333333335))
-                        + S::constant(2.0) * (t283 + t283)));
-        ([t94, t100, t101], [t138, t139, t227, t304, t233, t310])
-    }
-    ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn observe<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        p: &[S; 0usize],
-    ) -> ([S; 3usize], [S; 0usize]) {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        let t2: S = x[2];
-        ([t0, t1, t2], [])
-    }
-    /// The observed quantities alone (what the objective needs).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn observed<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        p: &[S; 0usize],
-    ) -> [S; 3usize] {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        let t2: S = x[2];
-        [t0, t1, t2]
-    }
-}
-impl<T> ::mpc_runtime::mpc::Model for DiffDrive<T> {
-    const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
-        name: "DiffDrive",
-        states: &["x", "y", "theta"],
-        inputs: &["wl", "wr"],
-        params: &[],
-        outputs: &[],
-        prediction: 20usize,
-        control: 3usize,
-        reference: &[
-            ::mpc_runtime::mpc::Quantity::State(0usize),
-            ::mpc_runtime::mpc::Quantity::State(1usize),
-            ::mpc_runtime::mpc::Quantity::State(2usize),
-        ],
-        track: &[
-            (::mpc_runtime::mpc::Quantity::State(0usize), 10f64),
-            (::mpc_runtime::mpc::Quantity::State(1usize), 10f64),
-        ],
-        terminal: &[
-            (::mpc_runtime::mpc::Quantity::State(0usize), 50f64),
-            (::mpc_runtime::mpc::Quantity::State(1usize), 50f64),
-            (::mpc_runtime::mpc::Quantity::State(2usize), 2f64),
-        ],
-        input_weight: &[0.001f64, 0.001f64],
-        input_rate_weight: &[0.01f64, 0.01f64],
-        bounds: &[
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
-                lower: ::mpc_runtime::mpc::Limit::Constant(-10f64),
-                upper: ::mpc_runtime::mpc::Limit::Constant(10f64),
-                soft: None,
-            },
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
-                lower: ::mpc_runtime::mpc::Limit::Constant(-10f64),
-                upper: ::mpc_runtime::mpc::Limit::Constant(10f64),
-                soft: None,
-            },
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::InputRate(0usize),
-                lower: ::mpc_runtime::mpc::Limit::Constant(-4f64),
-                upper: ::mpc_runtime::mpc::Limit::Constant(4f64),
-                soft: None,
-            },
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::InputRate(1usize),
-                lower: ::mpc_runtime::mpc::Limit::Constant(-4f64),
-                upper: ::mpc_runtime::mpc::Limit::Constant(4f64),
-                soft: None,
-            },
-        ],
-        penalties: &[],
-        arrays: &[],
-        mode: ::mpc_runtime::mpc::Mode::Rti,
-        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
-    };
-    fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
-        let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
-        let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
-        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-        next.copy_from_slice(&DiffDrive::step(&x, &u, &p));
-    }
-    fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
-        let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-        y.copy_from_slice(&DiffDrive::outputs(&x, &p));
-    }
-    #[allow(unused_variables)]
-    fn penalty<S: ::mpc_runtime::Scalar>(j: usize, x: &[S], p: &[S], entry: &[S]) -> S {
-        let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-        panic!("{} has no penalty {j}", "DiffDrive")
-    }
-}
 ///The kernels of [`DiffDrive`]'s problem and their workspace.
 #[derive(Clone, Debug)]
 struct DiffDriveKernels<T> {
@@ -461,1593 +69,2005 @@ struct DiffDriveKernels<T> {
     obs: [[T; 3usize]; 20usize],
     obs_jac: [[T; 0usize]; 20usize],
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for DiffDriveKernels<T> {
-    fn default() -> Self {
-        Self {
-            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 21usize],
-            jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 20usize],
-            obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 20usize],
-            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
-        }
-    }
-}
 #[allow(clippy::all, unused_variables, unused_mut)]
-impl<
-    T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-> ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 6usize, 4usize>
-for DiffDriveKernels<T> {
-    type State = DiffDriveState<T>;
-    type Reference = DiffDriveReference<T>;
-    type Params = DiffDriveParams<T>;
-    type States = [[T; 3usize]; 20usize];
-    const LINEARIZATION_OPERATIONS: usize = DiffDrive::GENERATED_OPERATIONS;
-    const GRADIENT_OPERATIONS: usize = DiffDrive::GRADIENT_OPERATIONS;
-    const OBJECTIVE_OPERATIONS: usize = DiffDrive::OBJECTIVE_OPERATIONS;
-    fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 4usize>) {
-        for j in 1..3usize {
-            let r = 0usize + (j - 1) * 2usize + 0usize;
-            qp.a[r][j * 2usize + 0usize] = <T as ::mpc_runtime::Real>::ONE;
-            qp.a[r][(j - 1) * 2usize + 0usize] = -<T as ::mpc_runtime::Real>::ONE;
+const _: () = {
+    impl<S: Copy> DiffDriveState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 3usize] {
+            [self.x, self.y, self.theta]
         }
-        for j in 1..3usize {
-            let r = 0usize + (j - 1) * 2usize + 1usize;
-            qp.a[r][j * 2usize + 1usize] = <T as ::mpc_runtime::Real>::ONE;
-            qp.a[r][(j - 1) * 2usize + 1usize] = -<T as ::mpc_runtime::Real>::ONE;
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 3usize]) -> Self {
+            Self {
+                x: values[0usize],
+                y: values[1usize],
+                theta: values[2usize],
+            }
         }
     }
-    fn check(
-        state: &DiffDriveState<T>,
-        reference: &DiffDriveReference<T>,
-        params: &DiffDriveParams<T>,
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
-        use ::mpc_runtime::mpc::{Argument, SolveError};
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
-        if !finite(&state.to_array()) {
-            return Err(SolveError::NonFinite(Argument::State));
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize> for DiffDriveState<S> {
+        fn to_array(&self) -> [S; 3usize] {
+            DiffDriveState::to_array(self)
         }
-        if !reference.track.iter().all(|r| finite(r))
-            || !finite(&reference.input.to_array())
-        {
-            return Err(SolveError::NonFinite(Argument::Reference));
+        fn from_array(values: [S; 3usize]) -> Self {
+            DiffDriveState::from_array(values)
         }
-        if !finite(&reference.previous_input.to_array()) {
-            return Err(SolveError::NonFinite(Argument::PreviousInput));
-        }
-        if !params.is_finite() {
-            return Err(SolveError::NonFinite(Argument::Params));
-        }
-        Ok(())
     }
-    #[inline(always)]
-    fn linearize(
-        &mut self,
-        moves: &[[T; 2usize]; 3usize],
-        state: &DiffDriveState<T>,
-        reference: &DiffDriveReference<T>,
-        params: &DiffDriveParams<T>,
-    ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+    impl<S: Copy> DiffDriveInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 2usize] {
+            [self.wl, self.wr]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 2usize]) -> Self {
+            Self {
+                wl: values[0usize],
+                wr: values[1usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for DiffDriveInput<S> {
+        fn to_array(&self) -> [S; 2usize] {
+            DiffDriveInput::to_array(self)
+        }
+        fn from_array(values: [S; 2usize]) -> Self {
+            DiffDriveInput::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for DiffDriveParams<S> {
+        fn default() -> Self {
+            Self {
+                _scalar: ::core::marker::PhantomData,
+            }
+        }
+    }
+    impl<S: Copy> DiffDriveParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 0usize] {
+            []
+        }
+    }
+    impl<S: Copy + Default> DiffDriveParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 0usize]) -> Self {
+            Self { ..Default::default() }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> DiffDriveParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for DiffDriveReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 3usize]; 20usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> DiffDriveReference<S> {
+        /// The same reference row at every stage.
+        pub fn constant(row: [S; 3usize]) -> Self {
+            Self {
+                track: [row; 20usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl DiffDrive {
+        /// Number of states.
+        pub const STATES: usize = 3usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 2usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 20usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 3usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 3usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 0usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 0usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 6usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 4usize;
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t11: S = (t3 + t4) * S::constant(0.025);
+            let t15: S = S::constant(0.05) * (t4 - t3) / S::constant(0.3);
+            let t17: S = t11 * ::mpc_runtime::Scalar::cos(t2);
+            let t19: S = t11 * ::mpc_runtime::Scalar::sin(t2);
+            [t17, t19, t15]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t11: S = (t3 + t4) * S::constant(0.025);
+            let t15: S = S::constant(0.05) * (t4 - t3) / S::constant(0.3);
+            let t24: S = S::constant(0.025) * t15;
+            let t25: S = t2 + t24;
+            let t27: S = t11 * ::mpc_runtime::Scalar::cos(t25);
+            let t29: S = t11 * ::mpc_runtime::Scalar::sin(t25);
+            let t38: S = S::constant(0.05) * t15;
+            let t39: S = t2 + t38;
+            let t61: S = S::constant(0.008333333333333333)
+                * (t15 + (t15 + S::constant(2.0) * (t15 + t15)));
+            let t62: S = t2 + t61;
+            let t71: S = t24 + t62;
+            let t73: S = t11 * ::mpc_runtime::Scalar::cos(t71);
+            let t75: S = t11 * ::mpc_runtime::Scalar::sin(t71);
+            let t84: S = t38 + t62;
+            let t94: S = x[0]
+                + (t11 * ::mpc_runtime::Scalar::cos(t39)
+                    + (t11 * ::mpc_runtime::Scalar::cos(t2)
+                        + S::constant(2.0) * (t27 + t27)))
+                    * S::constant(0.008333333333333333)
+                + S::constant(0.008333333333333333)
+                    * (t11 * ::mpc_runtime::Scalar::cos(t84)
+                        + (t11 * ::mpc_runtime::Scalar::cos(t62)
+                            + S::constant(2.0) * (t73 + t73)));
+            let t100: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t11 * ::mpc_runtime::Scalar::sin(t39)
+                        + (t11 * ::mpc_runtime::Scalar::sin(t2)
+                            + S::constant(2.0) * (t29 + t29)))
+                + S::constant(0.008333333333333333)
+                    * (t11 * ::mpc_runtime::Scalar::sin(t84)
+                        + (t11 * ::mpc_runtime::Scalar::sin(t62)
+                            + S::constant(2.0) * (t75 + t75)));
+            let t101: S = t61 + t62;
+            [t94, t100, t101]
+        }
+        /// The declared outputs.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+        ) -> [S; 0usize] {
+            []
+        }
+        ///The step and its Jacobian's 6 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> ([S; 3usize], [S; 6usize]) {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t11: S = (t3 + t4) * S::constant(0.025);
+            let t15: S = S::constant(0.05) * (t4 - t3) / S::constant(0.3);
+            let t16: S = ::mpc_runtime::Scalar::cos(t2);
+            let t18: S = ::mpc_runtime::Scalar::sin(t2);
+            let t24: S = S::constant(0.025) * t15;
+            let t25: S = t2 + t24;
+            let t26: S = ::mpc_runtime::Scalar::cos(t25);
+            let t27: S = t11 * t26;
+            let t28: S = ::mpc_runtime::Scalar::sin(t25);
+            let t29: S = t11 * t28;
+            let t38: S = S::constant(0.05) * t15;
+            let t39: S = t2 + t38;
+            let t40: S = ::mpc_runtime::Scalar::cos(t39);
+            let t42: S = ::mpc_runtime::Scalar::sin(t39);
+            let t49: S = (t11 * t40 + (t11 * t16 + S::constant(2.0) * (t27 + t27)))
+                * S::constant(0.008333333333333333);
+            let t61: S = S::constant(0.008333333333333333)
+                * (t15 + (t15 + S::constant(2.0) * (t15 + t15)));
+            let t62: S = t2 + t61;
+            let t63: S = ::mpc_runtime::Scalar::cos(t62);
+            let t65: S = ::mpc_runtime::Scalar::sin(t62);
+            let t71: S = t24 + t62;
+            let t72: S = ::mpc_runtime::Scalar::cos(t71);
+            let t73: S = t11 * t72;
+            let t74: S = ::mpc_runtime::Scalar::sin(t71);
+            let t75: S = t11 * t74;
+            let t84: S = t38 + t62;
+            let t85: S = ::mpc_runtime::Scalar::cos(t84);
+            let t87: S = ::mpc_runtime::Scalar::sin(t84);
+            let t93: S = S::constant(0.008333333333333333)
+                * (t11 * t85 + (t11 * t63 + S::constant(2.0) * (t73 + t73)));
+            let t94: S = x[0] + t49 + t93;
+            let t100: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t11 * t42 + (t11 * t18 + S::constant(2.0) * (t29 + t29)))
+                + S::constant(0.008333333333333333)
+                    * (t11 * t87 + (t11 * t65 + S::constant(2.0) * (t75 + t75)));
+            let t101: S = t61 + t62;
+            let t107: S = -t28;
+            let t108: S = t11 * t107;
+            let t111: S = -t42;
+            let t118: S = -t65;
+            let t123: S = -t74;
+            let t124: S = t11 * t123;
+            let t131: S = -t87;
+            let t138: S = S::constant(0.008333333333333333)
+                * (t11 * t111 + (t11 * -t18 + S::constant(2.0) * (t108 + t108)))
+                + S::constant(0.008333333333333333)
+                    * (t11 * t131 + (t11 * t118 + S::constant(2.0) * (t124 + t124)));
+            let t139: S = t49 + t93;
+            let t143: S = S::constant(0.025) * t16;
+            let t144: S = S::constant(0.025) * t18;
+            let t150: S = S::constant(0.025) * t26;
+            let t152: S = t150 + t11 * (t107 * S::constant(-0.0041666666666666675));
+            let t154: S = S::constant(0.025) * t28;
+            let t156: S = t154 + t11 * (t26 * S::constant(-0.0041666666666666675));
+            let t163: S = S::constant(0.025) * t40;
+            let t167: S = S::constant(0.025) * t42;
+            let t185: S = S::constant(0.025) * t63;
+            let t189: S = S::constant(0.025) * t65;
+            let t198: S = S::constant(0.025) * t72;
+            let t200: S = t198 + t11 * (t123 * S::constant(-0.012500000000000002));
+            let t202: S = S::constant(0.025) * t74;
+            let t204: S = t202 + t11 * (t72 * S::constant(-0.012500000000000002));
+            let t215: S = S::constant(0.025) * t85;
+            let t219: S = S::constant(0.025) * t87;
+            let t227: S = S::constant(0.008333333333333333)
+                * (t163 + t11 * (t111 * S::constant(-0.008333333333333335))
+                    + (t143 + S::constant(2.0) * (t152 + t152)))
+                + S::constant(0.008333333333333333)
+                    * (t215 + t11 * (t131 * S::constant(-0.01666666666666667))
+                        + (t185 + t11 * (t118 * S::constant(-0.008333333333333335))
+                            + S::constant(2.0) * (t200 + t200)));
+            let t233: S = S::constant(0.008333333333333333)
+                * (t167 + t11 * (t40 * S::constant(-0.008333333333333335))
+                    + (t144 + S::constant(2.0) * (t156 + t156)))
+                + S::constant(0.008333333333333333)
+                    * (t219 + t11 * (t85 * S::constant(-0.01666666666666667))
+                        + (t189 + t11 * (t63 * S::constant(-0.008333333333333335))
+                            + S::constant(2.0) * (t204 + t204)));
+            let t238: S = t150 + t11 * (t107 * S::constant(0.0041666666666666675));
+            let t241: S = t154 + t11 * (t26 * S::constant(0.0041666666666666675));
+            let t280: S = t198 + t11 * (t123 * S::constant(0.012500000000000002));
+            let t283: S = t202 + t11 * (t72 * S::constant(0.012500000000000002));
+            let t304: S = S::constant(0.008333333333333333)
+                * (t163 + t11 * (t111 * S::constant(0.008333333333333335))
+                    + (t143 + S::constant(2.0) * (t238 + t238)))
+                + S::constant(0.008333333333333333)
+                    * (t215 + t11 * (t131 * S::constant(0.01666666666666667))
+                        + (t185 + t11 * (t118 * S::constant(0.008333333333333335))
+                            + S::constant(2.0) * (t280 + t280)));
+            let t310: S = S::constant(0.008333333333333333)
+                * (t167 + t11 * (t40 * S::constant(0.008333333333333335))
+                    + (t144 + S::constant(2.0) * (t241 + t241)))
+                + S::constant(0.008333333333333333)
+                    * (t219 + t11 * (t85 * S::constant(0.01666666666666667))
+                        + (t189 + t11 * (t63 * S::constant(0.008333333333333335))
+                            + S::constant(2.0) * (t283 + t283)));
+            ([t94, t100, t101], [t138, t139, t227, t304, t233, t310])
+        }
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+        ) -> ([S; 3usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            ([t0, t1, t2], [])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            [t0, t1, t2]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for DiffDrive<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "DiffDrive",
+            states: &["x", "y", "theta"],
+            inputs: &["wl", "wr"],
+            params: &[],
+            outputs: &[],
+            prediction: 20usize,
+            control: 3usize,
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::State(0usize),
+                ::mpc_runtime::mpc::Quantity::State(1usize),
+                ::mpc_runtime::mpc::Quantity::State(2usize),
+            ],
+            track: &[
+                (::mpc_runtime::mpc::Quantity::State(0usize), 10f64),
+                (::mpc_runtime::mpc::Quantity::State(1usize), 10f64),
+            ],
+            terminal: &[
+                (::mpc_runtime::mpc::Quantity::State(0usize), 50f64),
+                (::mpc_runtime::mpc::Quantity::State(1usize), 50f64),
+                (::mpc_runtime::mpc::Quantity::State(2usize), 2f64),
+            ],
+            input_weight: &[0.001f64, 0.001f64],
+            input_rate_weight: &[0.01f64, 0.01f64],
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-10f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(10f64),
+                    soft: None,
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-10f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(10f64),
+                    soft: None,
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::InputRate(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-4f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(4f64),
+                    soft: None,
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::InputRate(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-4f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(4f64),
+                    soft: None,
+                },
+            ],
+            penalties: &[],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Rti,
+            warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
         };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..20usize {
-            let u = moves[k.min(2usize)];
-            let (next, jac) = DiffDrive::linearize(&self.xbar[k], &u, &p);
-            finite_model = finite_model & finite(&jac);
-            self.jac[k] = jac;
-            let (obs, obs_jac) = DiffDrive::observe(&next, &p);
-            finite_model = finite_model & finite(&next) & finite(&obs)
-                & finite(&obs_jac);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(10.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(10.0) * e * e;
-            if k == 19usize {
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&DiffDrive::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&DiffDrive::outputs(&x, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            panic!("{} has no penalty {j}", "DiffDrive")
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for DiffDriveKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 21usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 20usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 20usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 6usize, 4usize>
+    for DiffDriveKernels<T> {
+        type State = DiffDriveState<T>;
+        type Reference = DiffDriveReference<T>;
+        type Params = DiffDriveParams<T>;
+        type States = [[T; 3usize]; 20usize];
+        const LINEARIZATION_OPERATIONS: usize = DiffDrive::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = DiffDrive::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = DiffDrive::OBJECTIVE_OPERATIONS;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 4usize>) {
+            for j in 1..3usize {
+                let r = 0usize + (j - 1) * 2usize + 0usize;
+                qp.a[r][j * 2usize + 0usize] = <T as ::mpc_runtime::Real>::ONE;
+                qp.a[r][(j - 1) * 2usize + 0usize] = -<T as ::mpc_runtime::Real>::ONE;
+            }
+            for j in 1..3usize {
+                let r = 0usize + (j - 1) * 2usize + 1usize;
+                qp.a[r][j * 2usize + 1usize] = <T as ::mpc_runtime::Real>::ONE;
+                qp.a[r][(j - 1) * 2usize + 1usize] = -<T as ::mpc_runtime::Real>::ONE;
+            }
+        }
+        fn check(
+            state: &DiffDriveState<T>,
+            reference: &DiffDriveReference<T>,
+            params: &DiffDriveParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 2usize]; 3usize],
+            state: &DiffDriveState<T>,
+            reference: &DiffDriveReference<T>,
+            params: &DiffDriveParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..20usize {
+                let u = moves[k.min(2usize)];
+                let (next, jac) = DiffDrive::linearize(&self.xbar[k], &u, &p);
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+                let (obs, obs_jac) = DiffDrive::observe(&next, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
-                cost += T::constant(50.0) * e * e;
+                cost += T::constant(10.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
-                cost += T::constant(50.0) * e * e;
-                let e = obs[2usize] - reference.track[k][2usize];
-                cost += T::constant(2.0) * e * e;
+                cost += T::constant(10.0) * e * e;
+                if k == 19usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(50.0) * e * e;
+                    let e = obs[1usize] - reference.track[k][1usize];
+                    cost += T::constant(50.0) * e * e;
+                    let e = obs[2usize] - reference.track[k][2usize];
+                    cost += T::constant(2.0) * e * e;
+                }
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
             }
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            self.xbar[k + 1] = next;
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.001) * e * e + T::constant(0.01) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.001) * e * e + T::constant(0.01) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
         }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.001) * e * e + T::constant(0.01) * d * d;
-        }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost += T::constant(0.001) * e * e + T::constant(0.01) * d * d;
-        }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        Ok(cost)
-    }
-    #[inline(always)]
-    fn condense(
-        &mut self,
-        qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 4usize>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &DiffDriveReference<T>,
-    ) {
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        {
-            let c0: T = moves[0][0];
-            let c1: T = moves[0][1];
-            let c2: T = moves[1][0];
-            let c3: T = moves[1][1];
-            let c4: T = moves[2][0];
-            let c5: T = moves[2][1];
-            let c13: T = uref[0] * T::constant(-0.002);
-            let c17: T = uref[1] * T::constant(-0.002);
-            let c23: T = c2 * T::constant(-0.02);
-            let c27: T = c3 * T::constant(-0.02);
-            let c50: T = self.jac[0][2];
-            let c51: T = self.jac[0][3];
-            let c52: T = self.jac[0][4];
-            let c53: T = self.jac[0][5];
-            let c74: T = self.obs[0][0] - reference.track[0][0];
-            let c76: T = c50 * T::constant(20.0);
-            let c81: T = c51 * T::constant(20.0);
-            let c87: T = self.obs[0][1] - reference.track[0][1];
-            let c88: T = c52 * T::constant(20.0);
-            let c93: T = c53 * T::constant(20.0);
-            let c100: T = self.jac[1][0];
-            let c101: T = self.jac[1][1];
-            let c102: T = self.jac[1][2];
-            let c103: T = self.jac[1][3];
-            let c104: T = self.jac[1][4];
-            let c105: T = self.jac[1][5];
-            let c113: T = c50 + T::constant(-0.01666666666666667) * c100;
-            let c115: T = c51 + T::constant(0.01666666666666667) * c100;
-            let c117: T = c52 + T::constant(-0.01666666666666667) * c101;
-            let c119: T = c53 + T::constant(0.01666666666666667) * c101;
-            let c142: T = self.obs[1][0] - reference.track[1][0];
-            let c143: T = T::constant(20.0) * c113;
-            let c148: T = T::constant(20.0) * c115;
-            let c155: T = T::constant(20.0) * c102;
-            let c163: T = T::constant(20.0) * c103;
-            let c172: T = self.obs[1][1] - reference.track[1][1];
-            let c173: T = T::constant(20.0) * c117;
-            let c178: T = T::constant(20.0) * c119;
-            let c185: T = T::constant(20.0) * c104;
-            let c194: T = T::constant(20.0) * c105;
-            let c205: T = self.jac[2][0];
-            let c206: T = self.jac[2][1];
-            let c207: T = self.jac[2][2];
-            let c208: T = self.jac[2][3];
-            let c209: T = self.jac[2][4];
-            let c210: T = self.jac[2][5];
-            let c217: T = T::constant(-0.01666666666666667) * c205;
-            let c218: T = c113 + c217;
-            let c219: T = T::constant(0.01666666666666667) * c205;
-            let c220: T = c115 + c219;
-            let c221: T = c102 + c217;
-            let c222: T = c103 + c219;
-            let c223: T = T::constant(-0.01666666666666667) * c206;
-            let c224: T = c117 + c223;
-            let c225: T = T::constant(0.01666666666666667) * c206;
-            let c226: T = c119 + c225;
-            let c227: T = c104 + c223;
-            let c228: T = c105 + c225;
-            let c261: T = self.obs[2][0] - reference.track[2][0];
-            let c262: T = T::constant(20.0) * c218;
-            let c267: T = T::constant(20.0) * c220;
-            let c274: T = T::constant(20.0) * c221;
-            let c283: T = T::constant(20.0) * c222;
-            let c294: T = T::constant(20.0) * c207;
-            let c304: T = T::constant(20.0) * c208;
-            let c315: T = self.obs[2][1] - reference.track[2][1];
-            let c316: T = T::constant(20.0) * c224;
-            let c321: T = T::constant(20.0) * c226;
-            let c328: T = T::constant(20.0) * c227;
-            let c337: T = T::constant(20.0) * c228;
-            let c348: T = T::constant(20.0) * c209;
-            let c361: T = T::constant(20.0) * c210;
-            let c376: T = self.jac[3][0];
-            let c377: T = self.jac[3][1];
-            let c388: T = T::constant(-0.01666666666666667) * c376;
-            let c389: T = c218 + c388;
-            let c390: T = T::constant(0.01666666666666667) * c376;
-            let c391: T = c220 + c390;
-            let c392: T = c221 + c388;
-            let c393: T = c222 + c390;
-            let c395: T = self.jac[3][2] + (c207 + c388);
-            let c397: T = self.jac[3][3] + (c208 + c390);
-            let c398: T = T::constant(-0.01666666666666667) * c377;
-            let c399: T = c224 + c398;
-            let c400: T = T::constant(0.01666666666666667) * c377;
-            let c401: T = c226 + c400;
-            let c402: T = c227 + c398;
-            let c403: T = c228 + c400;
-            let c405: T = self.jac[3][4] + (c209 + c398);
-            let c407: T = self.jac[3][5] + (c210 + c400);
-            let c442: T = self.obs[3][0] - reference.track[3][0];
-            let c443: T = T::constant(20.0) * c389;
-            let c448: T = T::constant(20.0) * c391;
-            let c455: T = T::constant(20.0) * c392;
-            let c464: T = T::constant(20.0) * c393;
-            let c475: T = T::constant(20.0) * c395;
-            let c488: T = T::constant(20.0) * c397;
-            let c503: T = self.obs[3][1] - reference.track[3][1];
-            let c504: T = T::constant(20.0) * c399;
-            let c509: T = T::constant(20.0) * c401;
-            let c516: T = T::constant(20.0) * c402;
-            let c525: T = T::constant(20.0) * c403;
-            let c536: T = T::constant(20.0) * c405;
-            let c549: T = T::constant(20.0) * c407;
-            let c564: T = self.jac[4][0];
-            let c565: T = self.jac[4][1];
-            let c576: T = T::constant(-0.01666666666666667) * c564;
-            let c577: T = c389 + c576;
-            let c578: T = T::constant(0.01666666666666667) * c564;
-            let c579: T = c391 + c578;
-            let c580: T = c392 + c576;
-            let c581: T = c393 + c578;
-            let c584: T = self.jac[4][2]
-                + (c395 + T::constant(-0.03333333333333334) * c564);
-            let c587: T = self.jac[4][3]
-                + (c397 + T::constant(0.03333333333333334) * c564);
-            let c588: T = T::constant(-0.01666666666666667) * c565;
-            let c589: T = c399 + c588;
-            let c590: T = T::constant(0.01666666666666667) * c565;
-            let c591: T = c401 + c590;
-            let c592: T = c402 + c588;
-            let c593: T = c403 + c590;
-            let c596: T = self.jac[4][4]
-                + (c405 + T::constant(-0.03333333333333334) * c565);
-            let c599: T = self.jac[4][5]
-                + (c407 + T::constant(0.03333333333333334) * c565);
-            let c634: T = self.obs[4][0] - reference.track[4][0];
-            let c635: T = T::constant(20.0) * c577;
-            let c640: T = T::constant(20.0) * c579;
-            let c647: T = T::constant(20.0) * c580;
-            let c656: T = T::constant(20.0) * c581;
-            let c667: T = T::constant(20.0) * c584;
-            let c680: T = T::constant(20.0) * c587;
-            let c695: T = self.obs[4][1] - reference.track[4][1];
-            let c696: T = T::constant(20.0) * c589;
-            let c701: T = T::constant(20.0) * c591;
-            let c708: T = T::constant(20.0) * c592;
-            let c717: T = T::constant(20.0) * c593;
-            let c728: T = T::constant(20.0) * c596;
-            let c741: T = T::constant(20.0) * c599;
-            let c756: T = self.jac[5][0];
-            let c757: T = self.jac[5][1];
-            let c768: T = T::constant(-0.01666666666666667) * c756;
-            let c769: T = c577 + c768;
-            let c770: T = T::constant(0.01666666666666667) * c756;
-            let c771: T = c579 + c770;
-            let c772: T = c580 + c768;
-            let c773: T = c581 + c770;
-            let c776: T = self.jac[5][2]
-                + (c584 + T::constant(-0.05000000000000001) * c756);
-            let c779: T = self.jac[5][3]
-                + (c587 + T::constant(0.05000000000000001) * c756);
-            let c780: T = T::constant(-0.01666666666666667) * c757;
-            let c781: T = c589 + c780;
-            let c782: T = T::constant(0.01666666666666667) * c757;
-            let c783: T = c591 + c782;
-            let c784: T = c592 + c780;
-            let c785: T = c593 + c782;
-            let c788: T = self.jac[5][4]
-                + (c596 + T::constant(-0.05000000000000001) * c757);
-            let c791: T = self.jac[5][5]
-                + (c599 + T::constant(0.05000000000000001) * c757);
-            let c826: T = self.obs[5][0] - reference.track[5][0];
-            let c827: T = T::constant(20.0) * c769;
-            let c832: T = T::constant(20.0) * c771;
-            let c839: T = T::constant(20.0) * c772;
-            let c848: T = T::constant(20.0) * c773;
-            let c859: T = T::constant(20.0) * c776;
-            let c872: T = T::constant(20.0) * c779;
-            let c887: T = self.obs[5][1] - reference.track[5][1];
-            let c888: T = T::constant(20.0) * c781;
-            let c893: T = T::constant(20.0) * c783;
-            let c900: T = T::constant(20.0) * c784;
-            let c909: T = T::constant(20.0) * c785;
-            let c920: T = T::constant(20.0) * c788;
-            let c933: T = T::constant(20.0) * c791;
-            let c948: T = self.jac[6][0];
-            let c949: T = self.jac[6][1];
-            let c960: T = T::constant(-0.01666666666666667) * c948;
-            let c961: T = c769 + c960;
-            let c962: T = T::constant(0.01666666666666667) * c948;
-            let c963: T = c771 + c962;
-            let c964: T = c772 + c960;
-            let c965: T = c773 + c962;
-            let c968: T = self.jac[6][2]
-                + (c776 + T::constant(-0.06666666666666668) * c948);
-            let c971: T = self.jac[6][3]
-                + (c779 + T::constant(0.06666666666666668) * c948);
-            let c972: T = T::constant(-0.01666666666666667) * c949;
-            let c973: T = c781 + c972;
-            let c974: T = T::constant(0.01666666666666667) * c949;
-            let c975: T = c783 + c974;
-            let c976: T = c784 + c972;
-            let c977: T = c785 + c974;
-            let c980: T = self.jac[6][4]
-                + (c788 + T::constant(-0.06666666666666668) * c949);
-            let c983: T = self.jac[6][5]
-                + (c791 + T::constant(0.06666666666666668) * c949);
-            let c1018: T = self.obs[6][0] - reference.track[6][0];
-            let c1019: T = T::constant(20.0) * c961;
-            let c1024: T = T::constant(20.0) * c963;
-            let c1031: T = T::constant(20.0) * c964;
-            let c1040: T = T::constant(20.0) * c965;
-            let c1051: T = T::constant(20.0) * c968;
-            let c1064: T = T::constant(20.0) * c971;
-            let c1079: T = self.obs[6][1] - reference.track[6][1];
-            let c1080: T = T::constant(20.0) * c973;
-            let c1085: T = T::constant(20.0) * c975;
-            let c1092: T = T::constant(20.0) * c976;
-            let c1101: T = T::constant(20.0) * c977;
-            let c1112: T = T::constant(20.0) * c980;
-            let c1125: T = T::constant(20.0) * c983;
-            let c1140: T = self.jac[7][0];
-            let c1141: T = self.jac[7][1];
-            let c1152: T = T::constant(-0.01666666666666667) * c1140;
-            let c1153: T = c961 + c1152;
-            let c1154: T = T::constant(0.01666666666666667) * c1140;
-            let c1155: T = c963 + c1154;
-            let c1156: T = c964 + c1152;
-            let c1157: T = c965 + c1154;
-            let c1160: T = self.jac[7][2]
-                + (c968 + T::constant(-0.08333333333333334) * c1140);
-            let c1163: T = self.jac[7][3]
-                + (c971 + T::constant(0.08333333333333334) * c1140);
-            let c1164: T = T::constant(-0.01666666666666667) * c1141;
-            let c1165: T = c973 + c1164;
-            let c1166: T = T::constant(0.01666666666666667) * c1141;
-            let c1167: T = c975 + c1166;
-            let c1168: T = c976 + c1164;
-            let c1169: T = c977 + c1166;
-            let c1172: T = self.jac[7][4]
-                + (c980 + T::constant(-0.08333333333333334) * c1141);
-            let c1175: T = self.jac[7][5]
-                + (c983 + T::constant(0.08333333333333334) * c1141);
-            let c1210: T = self.obs[7][0] - reference.track[7][0];
-            let c1211: T = T::constant(20.0) * c1153;
-            let c1216: T = T::constant(20.0) * c1155;
-            let c1223: T = T::constant(20.0) * c1156;
-            let c1232: T = T::constant(20.0) * c1157;
-            let c1243: T = T::constant(20.0) * c1160;
-            let c1256: T = T::constant(20.0) * c1163;
-            let c1271: T = self.obs[7][1] - reference.track[7][1];
-            let c1272: T = T::constant(20.0) * c1165;
-            let c1277: T = T::constant(20.0) * c1167;
-            let c1284: T = T::constant(20.0) * c1168;
-            let c1293: T = T::constant(20.0) * c1169;
-            let c1304: T = T::constant(20.0) * c1172;
-            let c1317: T = T::constant(20.0) * c1175;
-            let c1332: T = self.jac[8][0];
-            let c1333: T = self.jac[8][1];
-            let c1344: T = T::constant(-0.01666666666666667) * c1332;
-            let c1345: T = c1153 + c1344;
-            let c1346: T = T::constant(0.01666666666666667) * c1332;
-            let c1347: T = c1155 + c1346;
-            let c1348: T = c1156 + c1344;
-            let c1349: T = c1157 + c1346;
-            let c1352: T = self.jac[8][2] + (c1160 + T::constant(-0.1) * c1332);
-            let c1355: T = self.jac[8][3] + (c1163 + T::constant(0.1) * c1332);
-            let c1356: T = T::constant(-0.01666666666666667) * c1333;
-            let c1357: T = c1165 + c1356;
-            let c1358: T = T::constant(0.01666666666666667) * c1333;
-            let c1359: T = c1167 + c1358;
-            let c1360: T = c1168 + c1356;
-            let c1361: T = c1169 + c1358;
-            let c1364: T = self.jac[8][4] + (c1172 + T::constant(-0.1) * c1333);
-            let c1367: T = self.jac[8][5] + (c1175 + T::constant(0.1) * c1333);
-            let c1402: T = self.obs[8][0] - reference.track[8][0];
-            let c1403: T = T::constant(20.0) * c1345;
-            let c1408: T = T::constant(20.0) * c1347;
-            let c1415: T = T::constant(20.0) * c1348;
-            let c1424: T = T::constant(20.0) * c1349;
-            let c1435: T = T::constant(20.0) * c1352;
-            let c1448: T = T::constant(20.0) * c1355;
-            let c1463: T = self.obs[8][1] - reference.track[8][1];
-            let c1464: T = T::constant(20.0) * c1357;
-            let c1469: T = T::constant(20.0) * c1359;
-            let c1476: T = T::constant(20.0) * c1360;
-            let c1485: T = T::constant(20.0) * c1361;
-            let c1496: T = T::constant(20.0) * c1364;
-            let c1509: T = T::constant(20.0) * c1367;
-            let c1524: T = self.jac[9][0];
-            let c1525: T = self.jac[9][1];
-            let c1536: T = T::constant(-0.01666666666666667) * c1524;
-            let c1537: T = c1345 + c1536;
-            let c1538: T = T::constant(0.01666666666666667) * c1524;
-            let c1539: T = c1347 + c1538;
-            let c1540: T = c1348 + c1536;
-            let c1541: T = c1349 + c1538;
-            let c1544: T = self.jac[9][2]
-                + (c1352 + T::constant(-0.11666666666666667) * c1524);
-            let c1547: T = self.jac[9][3]
-                + (c1355 + T::constant(0.11666666666666667) * c1524);
-            let c1548: T = T::constant(-0.01666666666666667) * c1525;
-            let c1549: T = c1357 + c1548;
-            let c1550: T = T::constant(0.01666666666666667) * c1525;
-            let c1551: T = c1359 + c1550;
-            let c1552: T = c1360 + c1548;
-            let c1553: T = c1361 + c1550;
-            let c1556: T = self.jac[9][4]
-                + (c1364 + T::constant(-0.11666666666666667) * c1525);
-            let c1559: T = self.jac[9][5]
-                + (c1367 + T::constant(0.11666666666666667) * c1525);
-            let c1594: T = self.obs[9][0] - reference.track[9][0];
-            let c1595: T = T::constant(20.0) * c1537;
-            let c1600: T = T::constant(20.0) * c1539;
-            let c1607: T = T::constant(20.0) * c1540;
-            let c1616: T = T::constant(20.0) * c1541;
-            let c1627: T = T::constant(20.0) * c1544;
-            let c1640: T = T::constant(20.0) * c1547;
-            let c1655: T = self.obs[9][1] - reference.track[9][1];
-            let c1656: T = T::constant(20.0) * c1549;
-            let c1661: T = T::constant(20.0) * c1551;
-            let c1668: T = T::constant(20.0) * c1552;
-            let c1677: T = T::constant(20.0) * c1553;
-            let c1688: T = T::constant(20.0) * c1556;
-            let c1701: T = T::constant(20.0) * c1559;
-            let c1716: T = self.jac[10][0];
-            let c1717: T = self.jac[10][1];
-            let c1728: T = T::constant(-0.01666666666666667) * c1716;
-            let c1729: T = c1537 + c1728;
-            let c1730: T = T::constant(0.01666666666666667) * c1716;
-            let c1731: T = c1539 + c1730;
-            let c1732: T = c1540 + c1728;
-            let c1733: T = c1541 + c1730;
-            let c1736: T = self.jac[10][2]
-                + (c1544 + T::constant(-0.13333333333333333) * c1716);
-            let c1739: T = self.jac[10][3]
-                + (c1547 + T::constant(0.13333333333333333) * c1716);
-            let c1740: T = T::constant(-0.01666666666666667) * c1717;
-            let c1741: T = c1549 + c1740;
-            let c1742: T = T::constant(0.01666666666666667) * c1717;
-            let c1743: T = c1551 + c1742;
-            let c1744: T = c1552 + c1740;
-            let c1745: T = c1553 + c1742;
-            let c1748: T = self.jac[10][4]
-                + (c1556 + T::constant(-0.13333333333333333) * c1717);
-            let c1751: T = self.jac[10][5]
-                + (c1559 + T::constant(0.13333333333333333) * c1717);
-            let c1786: T = self.obs[10][0] - reference.track[10][0];
-            let c1787: T = T::constant(20.0) * c1729;
-            let c1792: T = T::constant(20.0) * c1731;
-            let c1799: T = T::constant(20.0) * c1732;
-            let c1808: T = T::constant(20.0) * c1733;
-            let c1819: T = T::constant(20.0) * c1736;
-            let c1832: T = T::constant(20.0) * c1739;
-            let c1847: T = self.obs[10][1] - reference.track[10][1];
-            let c1848: T = T::constant(20.0) * c1741;
-            let c1853: T = T::constant(20.0) * c1743;
-            let c1860: T = T::constant(20.0) * c1744;
-            let c1869: T = T::constant(20.0) * c1745;
-            let c1880: T = T::constant(20.0) * c1748;
-            let c1893: T = T::constant(20.0) * c1751;
-            let c1908: T = self.jac[11][0];
-            let c1909: T = self.jac[11][1];
-            let c1920: T = T::constant(-0.01666666666666667) * c1908;
-            let c1921: T = c1729 + c1920;
-            let c1922: T = T::constant(0.01666666666666667) * c1908;
-            let c1923: T = c1731 + c1922;
-            let c1924: T = c1732 + c1920;
-            let c1925: T = c1733 + c1922;
-            let c1928: T = self.jac[11][2] + (c1736 + T::constant(-0.15) * c1908);
-            let c1931: T = self.jac[11][3] + (c1739 + T::constant(0.15) * c1908);
-            let c1932: T = T::constant(-0.01666666666666667) * c1909;
-            let c1933: T = c1741 + c1932;
-            let c1934: T = T::constant(0.01666666666666667) * c1909;
-            let c1935: T = c1743 + c1934;
-            let c1936: T = c1744 + c1932;
-            let c1937: T = c1745 + c1934;
-            let c1940: T = self.jac[11][4] + (c1748 + T::constant(-0.15) * c1909);
-            let c1943: T = self.jac[11][5] + (c1751 + T::constant(0.15) * c1909);
-            let c1978: T = self.obs[11][0] - reference.track[11][0];
-            let c1979: T = T::constant(20.0) * c1921;
-            let c1984: T = T::constant(20.0) * c1923;
-            let c1991: T = T::constant(20.0) * c1924;
-            let c2000: T = T::constant(20.0) * c1925;
-            let c2011: T = T::constant(20.0) * c1928;
-            let c2024: T = T::constant(20.0) * c1931;
-            let c2039: T = self.obs[11][1] - reference.track[11][1];
-            let c2040: T = T::constant(20.0) * c1933;
-            let c2045: T = T::constant(20.0) * c1935;
-            let c2052: T = T::constant(20.0) * c1936;
-            let c2061: T = T::constant(20.0) * c1937;
-            let c2072: T = T::constant(20.0) * c1940;
-            let c2085: T = T::constant(20.0) * c1943;
-            let c2100: T = self.jac[12][0];
-            let c2101: T = self.jac[12][1];
-            let c2112: T = T::constant(-0.01666666666666667) * c2100;
-            let c2113: T = c1921 + c2112;
-            let c2114: T = T::constant(0.01666666666666667) * c2100;
-            let c2115: T = c1923 + c2114;
-            let c2116: T = c1924 + c2112;
-            let c2117: T = c1925 + c2114;
-            let c2120: T = self.jac[12][2]
-                + (c1928 + T::constant(-0.16666666666666666) * c2100);
-            let c2123: T = self.jac[12][3]
-                + (c1931 + T::constant(0.16666666666666666) * c2100);
-            let c2124: T = T::constant(-0.01666666666666667) * c2101;
-            let c2125: T = c1933 + c2124;
-            let c2126: T = T::constant(0.01666666666666667) * c2101;
-            let c2127: T = c1935 + c2126;
-            let c2128: T = c1936 + c2124;
-            let c2129: T = c1937 + c2126;
-            let c2132: T = self.jac[12][4]
-                + (c1940 + T::constant(-0.16666666666666666) * c2101);
-            let c2135: T = self.jac[12][5]
-                + (c1943 + T::constant(0.16666666666666666) * c2101);
-            let c2170: T = self.obs[12][0] - reference.track[12][0];
-            let c2171: T = T::constant(20.0) * c2113;
-            let c2176: T = T::constant(20.0) * c2115;
-            let c2183: T = T::constant(20.0) * c2116;
-            let c2192: T = T::constant(20.0) * c2117;
-            let c2203: T = T::constant(20.0) * c2120;
-            let c2216: T = T::constant(20.0) * c2123;
-            let c2231: T = self.obs[12][1] - reference.track[12][1];
-            let c2232: T = T::constant(20.0) * c2125;
-            let c2237: T = T::constant(20.0) * c2127;
-            let c2244: T = T::constant(20.0) * c2128;
-            let c2253: T = T::constant(20.0) * c2129;
-            let c2264: T = T::constant(20.0) * c2132;
-            let c2277: T = T::constant(20.0) * c2135;
-            let c2292: T = self.jac[13][0];
-            let c2293: T = self.jac[13][1];
-            let c2304: T = T::constant(-0.01666666666666667) * c2292;
-            let c2305: T = c2113 + c2304;
-            let c2306: T = T::constant(0.01666666666666667) * c2292;
-            let c2307: T = c2115 + c2306;
-            let c2308: T = c2116 + c2304;
-            let c2309: T = c2117 + c2306;
-            let c2312: T = self.jac[13][2]
-                + (c2120 + T::constant(-0.18333333333333332) * c2292);
-            let c2315: T = self.jac[13][3]
-                + (c2123 + T::constant(0.18333333333333332) * c2292);
-            let c2316: T = T::constant(-0.01666666666666667) * c2293;
-            let c2317: T = c2125 + c2316;
-            let c2318: T = T::constant(0.01666666666666667) * c2293;
-            let c2319: T = c2127 + c2318;
-            let c2320: T = c2128 + c2316;
-            let c2321: T = c2129 + c2318;
-            let c2324: T = self.jac[13][4]
-                + (c2132 + T::constant(-0.18333333333333332) * c2293);
-            let c2327: T = self.jac[13][5]
-                + (c2135 + T::constant(0.18333333333333332) * c2293);
-            let c2362: T = self.obs[13][0] - reference.track[13][0];
-            let c2363: T = T::constant(20.0) * c2305;
-            let c2368: T = T::constant(20.0) * c2307;
-            let c2375: T = T::constant(20.0) * c2308;
-            let c2384: T = T::constant(20.0) * c2309;
-            let c2395: T = T::constant(20.0) * c2312;
-            let c2408: T = T::constant(20.0) * c2315;
-            let c2423: T = self.obs[13][1] - reference.track[13][1];
-            let c2424: T = T::constant(20.0) * c2317;
-            let c2429: T = T::constant(20.0) * c2319;
-            let c2436: T = T::constant(20.0) * c2320;
-            let c2445: T = T::constant(20.0) * c2321;
-            let c2456: T = T::constant(20.0) * c2324;
-            let c2469: T = T::constant(20.0) * c2327;
-            let c2484: T = self.jac[14][0];
-            let c2485: T = self.jac[14][1];
-            let c2496: T = T::constant(-0.01666666666666667) * c2484;
-            let c2497: T = c2305 + c2496;
-            let c2498: T = T::constant(0.01666666666666667) * c2484;
-            let c2499: T = c2307 + c2498;
-            let c2500: T = c2308 + c2496;
-            let c2501: T = c2309 + c2498;
-            let c2504: T = self.jac[14][2]
-                + (c2312 + T::constant(-0.19999999999999998) * c2484);
-            let c2507: T = self.jac[14][3]
-                + (c2315 + T::constant(0.19999999999999998) * c2484);
-            let c2508: T = T::constant(-0.01666666666666667) * c2485;
-            let c2509: T = c2317 + c2508;
-            let c2510: T = T::constant(0.01666666666666667) * c2485;
-            let c2511: T = c2319 + c2510;
-            let c2512: T = c2320 + c2508;
-            let c2513: T = c2321 + c2510;
-            let c2516: T = self.jac[14][4]
-                + (c2324 + T::constant(-0.19999999999999998) * c2485);
-            let c2519: T = self.jac[14][5]
-                + (c2327 + T::constant(0.19999999999999998) * c2485);
-            let c2554: T = self.obs[14][0] - reference.track[14][0];
-            let c2555: T = T::constant(20.0) * c2497;
-            let c2560: T = T::constant(20.0) * c2499;
-            let c2567: T = T::constant(20.0) * c2500;
-            let c2576: T = T::constant(20.0) * c2501;
-            let c2587: T = T::constant(20.0) * c2504;
-            let c2600: T = T::constant(20.0) * c2507;
-            let c2615: T = self.obs[14][1] - reference.track[14][1];
-            let c2616: T = T::constant(20.0) * c2509;
-            let c2621: T = T::constant(20.0) * c2511;
-            let c2628: T = T::constant(20.0) * c2512;
-            let c2637: T = T::constant(20.0) * c2513;
-            let c2648: T = T::constant(20.0) * c2516;
-            let c2661: T = T::constant(20.0) * c2519;
-            let c2676: T = self.jac[15][0];
-            let c2677: T = self.jac[15][1];
-            let c2688: T = T::constant(-0.01666666666666667) * c2676;
-            let c2689: T = c2497 + c2688;
-            let c2690: T = T::constant(0.01666666666666667) * c2676;
-            let c2691: T = c2499 + c2690;
-            let c2692: T = c2500 + c2688;
-            let c2693: T = c2501 + c2690;
-            let c2696: T = self.jac[15][2]
-                + (c2504 + T::constant(-0.21666666666666665) * c2676);
-            let c2699: T = self.jac[15][3]
-                + (c2507 + T::constant(0.21666666666666665) * c2676);
-            let c2700: T = T::constant(-0.01666666666666667) * c2677;
-            let c2701: T = c2509 + c2700;
-            let c2702: T = T::constant(0.01666666666666667) * c2677;
-            let c2703: T = c2511 + c2702;
-            let c2704: T = c2512 + c2700;
-            let c2705: T = c2513 + c2702;
-            let c2708: T = self.jac[15][4]
-                + (c2516 + T::constant(-0.21666666666666665) * c2677);
-            let c2711: T = self.jac[15][5]
-                + (c2519 + T::constant(0.21666666666666665) * c2677);
-            let c2746: T = self.obs[15][0] - reference.track[15][0];
-            let c2747: T = T::constant(20.0) * c2689;
-            let c2752: T = T::constant(20.0) * c2691;
-            let c2759: T = T::constant(20.0) * c2692;
-            let c2768: T = T::constant(20.0) * c2693;
-            let c2779: T = T::constant(20.0) * c2696;
-            let c2792: T = T::constant(20.0) * c2699;
-            let c2807: T = self.obs[15][1] - reference.track[15][1];
-            let c2808: T = T::constant(20.0) * c2701;
-            let c2813: T = T::constant(20.0) * c2703;
-            let c2820: T = T::constant(20.0) * c2704;
-            let c2829: T = T::constant(20.0) * c2705;
-            let c2840: T = T::constant(20.0) * c2708;
-            let c2853: T = T::constant(20.0) * c2711;
-            let c2868: T = self.jac[16][0];
-            let c2869: T = self.jac[16][1];
-            let c2880: T = T::constant(-0.01666666666666667) * c2868;
-            let c2881: T = c2689 + c2880;
-            let c2882: T = T::constant(0.01666666666666667) * c2868;
-            let c2883: T = c2691 + c2882;
-            let c2884: T = c2692 + c2880;
-            let c2885: T = c2693 + c2882;
-            let c2888: T = self.jac[16][2]
-                + (c2696 + T::constant(-0.2333333333333333) * c2868);
-            let c2891: T = self.jac[16][3]
-                + (c2699 + T::constant(0.2333333333333333) * c2868);
-            let c2892: T = T::constant(-0.01666666666666667) * c2869;
-            let c2893: T = c2701 + c2892;
-            let c2894: T = T::constant(0.01666666666666667) * c2869;
-            let c2895: T = c2703 + c2894;
-            let c2896: T = c2704 + c2892;
-            let c2897: T = c2705 + c2894;
-            let c2900: T = self.jac[16][4]
-                + (c2708 + T::constant(-0.2333333333333333) * c2869);
-            let c2903: T = self.jac[16][5]
-                + (c2711 + T::constant(0.2333333333333333) * c2869);
-            let c2938: T = self.obs[16][0] - reference.track[16][0];
-            let c2939: T = T::constant(20.0) * c2881;
-            let c2944: T = T::constant(20.0) * c2883;
-            let c2951: T = T::constant(20.0) * c2884;
-            let c2960: T = T::constant(20.0) * c2885;
-            let c2971: T = T::constant(20.0) * c2888;
-            let c2984: T = T::constant(20.0) * c2891;
-            let c2999: T = self.obs[16][1] - reference.track[16][1];
-            let c3000: T = T::constant(20.0) * c2893;
-            let c3005: T = T::constant(20.0) * c2895;
-            let c3012: T = T::constant(20.0) * c2896;
-            let c3021: T = T::constant(20.0) * c2897;
-            let c3032: T = T::constant(20.0) * c2900;
-            let c3045: T = T::constant(20.0) * c2903;
-            let c3060: T = self.jac[17][0];
-            let c3061: T = self.jac[17][1];
-            let c3072: T = T::constant(-0.01666666666666667) * c3060;
-            let c3073: T = c2881 + c3072;
-            let c3074: T = T::constant(0.01666666666666667) * c3060;
-            let c3075: T = c2883 + c3074;
-            let c3076: T = c2884 + c3072;
-            let c3077: T = c2885 + c3074;
-            let c3080: T = self.jac[17][2]
-                + (c2888 + T::constant(-0.24999999999999997) * c3060);
-            let c3083: T = self.jac[17][3]
-                + (c2891 + T::constant(0.24999999999999997) * c3060);
-            let c3084: T = T::constant(-0.01666666666666667) * c3061;
-            let c3085: T = c2893 + c3084;
-            let c3086: T = T::constant(0.01666666666666667) * c3061;
-            let c3087: T = c2895 + c3086;
-            let c3088: T = c2896 + c3084;
-            let c3089: T = c2897 + c3086;
-            let c3092: T = self.jac[17][4]
-                + (c2900 + T::constant(-0.24999999999999997) * c3061);
-            let c3095: T = self.jac[17][5]
-                + (c2903 + T::constant(0.24999999999999997) * c3061);
-            let c3130: T = self.obs[17][0] - reference.track[17][0];
-            let c3131: T = T::constant(20.0) * c3073;
-            let c3136: T = T::constant(20.0) * c3075;
-            let c3143: T = T::constant(20.0) * c3076;
-            let c3152: T = T::constant(20.0) * c3077;
-            let c3163: T = T::constant(20.0) * c3080;
-            let c3176: T = T::constant(20.0) * c3083;
-            let c3191: T = self.obs[17][1] - reference.track[17][1];
-            let c3192: T = T::constant(20.0) * c3085;
-            let c3197: T = T::constant(20.0) * c3087;
-            let c3204: T = T::constant(20.0) * c3088;
-            let c3213: T = T::constant(20.0) * c3089;
-            let c3224: T = T::constant(20.0) * c3092;
-            let c3237: T = T::constant(20.0) * c3095;
-            let c3252: T = self.jac[18][0];
-            let c3253: T = self.jac[18][1];
-            let c3264: T = T::constant(-0.01666666666666667) * c3252;
-            let c3265: T = c3073 + c3264;
-            let c3266: T = T::constant(0.01666666666666667) * c3252;
-            let c3267: T = c3075 + c3266;
-            let c3268: T = c3076 + c3264;
-            let c3269: T = c3077 + c3266;
-            let c3272: T = self.jac[18][2]
-                + (c3080 + T::constant(-0.26666666666666666) * c3252);
-            let c3275: T = self.jac[18][3]
-                + (c3083 + T::constant(0.26666666666666666) * c3252);
-            let c3276: T = T::constant(-0.01666666666666667) * c3253;
-            let c3277: T = c3085 + c3276;
-            let c3278: T = T::constant(0.01666666666666667) * c3253;
-            let c3279: T = c3087 + c3278;
-            let c3280: T = c3088 + c3276;
-            let c3281: T = c3089 + c3278;
-            let c3284: T = self.jac[18][4]
-                + (c3092 + T::constant(-0.26666666666666666) * c3253);
-            let c3287: T = self.jac[18][5]
-                + (c3095 + T::constant(0.26666666666666666) * c3253);
-            let c3322: T = self.obs[18][0] - reference.track[18][0];
-            let c3323: T = T::constant(20.0) * c3265;
-            let c3328: T = T::constant(20.0) * c3267;
-            let c3335: T = T::constant(20.0) * c3268;
-            let c3344: T = T::constant(20.0) * c3269;
-            let c3355: T = T::constant(20.0) * c3272;
-            let c3368: T = T::constant(20.0) * c3275;
-            let c3383: T = self.obs[18][1] - reference.track[18][1];
-            let c3384: T = T::constant(20.0) * c3277;
-            let c3389: T = T::constant(20.0) * c3279;
-            let c3396: T = T::constant(20.0) * c3280;
-            let c3405: T = T::constant(20.0) * c3281;
-            let c3416: T = T::constant(20.0) * c3284;
-            let c3429: T = T::constant(20.0) * c3287;
-            let c3444: T = self.jac[19][0];
-            let c3445: T = self.jac[19][1];
-            let c3456: T = T::constant(-0.01666666666666667) * c3444;
-            let c3457: T = c3265 + c3456;
-            let c3458: T = T::constant(0.01666666666666667) * c3444;
-            let c3459: T = c3267 + c3458;
-            let c3460: T = c3268 + c3456;
-            let c3461: T = c3269 + c3458;
-            let c3464: T = self.jac[19][2]
-                + (c3272 + T::constant(-0.2833333333333333) * c3444);
-            let c3467: T = self.jac[19][3]
-                + (c3275 + T::constant(0.2833333333333333) * c3444);
-            let c3468: T = T::constant(-0.01666666666666667) * c3445;
-            let c3469: T = c3277 + c3468;
-            let c3470: T = T::constant(0.01666666666666667) * c3445;
-            let c3471: T = c3279 + c3470;
-            let c3472: T = c3280 + c3468;
-            let c3473: T = c3281 + c3470;
-            let c3476: T = self.jac[19][4]
-                + (c3284 + T::constant(-0.2833333333333333) * c3445);
-            let c3479: T = self.jac[19][5]
-                + (c3287 + T::constant(0.2833333333333333) * c3445);
-            let c3514: T = self.obs[19][0] - reference.track[19][0];
-            let c3515: T = T::constant(20.0) * c3457;
-            let c3520: T = T::constant(20.0) * c3459;
-            let c3527: T = T::constant(20.0) * c3460;
-            let c3536: T = T::constant(20.0) * c3461;
-            let c3547: T = T::constant(20.0) * c3464;
-            let c3560: T = T::constant(20.0) * c3467;
-            let c3575: T = self.obs[19][1] - reference.track[19][1];
-            let c3576: T = T::constant(20.0) * c3469;
-            let c3581: T = T::constant(20.0) * c3471;
-            let c3588: T = T::constant(20.0) * c3472;
-            let c3597: T = T::constant(20.0) * c3473;
-            let c3608: T = T::constant(20.0) * c3476;
-            let c3621: T = T::constant(20.0) * c3479;
-            let c3637: T = c3457 * T::constant(100.0);
-            let c3642: T = c3459 * T::constant(100.0);
-            let c3649: T = c3460 * T::constant(100.0);
-            let c3658: T = c3461 * T::constant(100.0);
-            let c3669: T = c3464 * T::constant(100.0);
-            let c3682: T = c3467 * T::constant(100.0);
-            let c3697: T = c3469 * T::constant(100.0);
-            let c3702: T = c3471 * T::constant(100.0);
-            let c3709: T = c3472 * T::constant(100.0);
-            let c3718: T = c3473 * T::constant(100.0);
-            let c3729: T = c3476 * T::constant(100.0);
-            let c3742: T = c3479 * T::constant(100.0);
-            let c3757: T = self.obs[19][2] - reference.track[19][2];
-            let c3759: T = T::constant(-0.06666666666666668) * c3757;
-            let c3760: T = c13 + uprev[0] * T::constant(-0.02)
-                + c0 * T::constant(0.041999999999999996) + c23 + c74 * c76 + c87 * c88
-                + c142 * c143 + c172 * c173 + c261 * c262 + c315 * c316 + c442 * c443
-                + c503 * c504 + c634 * c635 + c695 * c696 + c826 * c827 + c887 * c888
-                + c1018 * c1019 + c1079 * c1080 + c1210 * c1211 + c1271 * c1272
-                + c1402 * c1403 + c1463 * c1464 + c1594 * c1595 + c1655 * c1656
-                + c1786 * c1787 + c1847 * c1848 + c1978 * c1979 + c2039 * c2040
-                + c2170 * c2171 + c2231 * c2232 + c2362 * c2363 + c2423 * c2424
-                + c2554 * c2555 + c2615 * c2616 + c2746 * c2747 + c2807 * c2808
-                + c2938 * c2939 + c2999 * c3000 + c3130 * c3131 + c3191 * c3192
-                + c3322 * c3323 + c3383 * c3384 + c3514 * c3515 + c3575 * c3576
-                + c3514 * c3637 + c3575 * c3697 + c3759;
-            let c3762: T = T::constant(0.041999999999999996) + c50 * c76 + c52 * c88
-                + c113 * c143 + c117 * c173 + c218 * c262 + c224 * c316 + c389 * c443
-                + c399 * c504 + c577 * c635 + c589 * c696 + c769 * c827 + c781 * c888
-                + c961 * c1019 + c973 * c1080 + c1153 * c1211 + c1165 * c1272
-                + c1345 * c1403 + c1357 * c1464 + c1537 * c1595 + c1549 * c1656
-                + c1729 * c1787 + c1741 * c1848 + c1921 * c1979 + c1933 * c2040
-                + c2113 * c2171 + c2125 * c2232 + c2305 * c2363 + c2317 * c2424
-                + c2497 * c2555 + c2509 * c2616 + c2689 * c2747 + c2701 * c2808
-                + c2881 * c2939 + c2893 * c3000 + c3073 * c3131 + c3085 * c3192
-                + c3265 * c3323 + c3277 * c3384 + c3457 * c3515 + c3469 * c3576
-                + c3457 * c3637 + c3469 * c3697 + T::constant(0.0011111111111111115);
-            let c3763: T = T::constant(0.06666666666666668) * c3757;
-            let c3764: T = c17 + uprev[1] * T::constant(-0.02)
-                + c1 * T::constant(0.041999999999999996) + c27 + c74 * c81 + c87 * c93
-                + c142 * c148 + c172 * c178 + c261 * c267 + c315 * c321 + c442 * c448
-                + c503 * c509 + c634 * c640 + c695 * c701 + c826 * c832 + c887 * c893
-                + c1018 * c1024 + c1079 * c1085 + c1210 * c1216 + c1271 * c1277
-                + c1402 * c1408 + c1463 * c1469 + c1594 * c1600 + c1655 * c1661
-                + c1786 * c1792 + c1847 * c1853 + c1978 * c1984 + c2039 * c2045
-                + c2170 * c2176 + c2231 * c2237 + c2362 * c2368 + c2423 * c2429
-                + c2554 * c2560 + c2615 * c2621 + c2746 * c2752 + c2807 * c2813
-                + c2938 * c2944 + c2999 * c3005 + c3130 * c3136 + c3191 * c3197
-                + c3322 * c3328 + c3383 * c3389 + c3514 * c3520 + c3575 * c3581
-                + c3514 * c3642 + c3575 * c3702 + c3763;
-            let c3766: T = c50 * c81 + c52 * c93 + c113 * c148 + c117 * c178
-                + c218 * c267 + c224 * c321 + c389 * c448 + c399 * c509 + c577 * c640
-                + c589 * c701 + c769 * c832 + c781 * c893 + c961 * c1024 + c973 * c1085
-                + c1153 * c1216 + c1165 * c1277 + c1345 * c1408 + c1357 * c1469
-                + c1537 * c1600 + c1549 * c1661 + c1729 * c1792 + c1741 * c1853
-                + c1921 * c1984 + c1933 * c2045 + c2113 * c2176 + c2125 * c2237
-                + c2305 * c2368 + c2317 * c2429 + c2497 * c2560 + c2509 * c2621
-                + c2689 * c2752 + c2701 * c2813 + c2881 * c2944 + c2893 * c3005
-                + c3073 * c3136 + c3085 * c3197 + c3265 * c3328 + c3277 * c3389
-                + c3457 * c3520 + c3469 * c3581 + c3457 * c3642 + c3469 * c3702
-                + T::constant(-0.0011111111111111115);
-            let c3767: T = T::constant(0.041999999999999996) + c51 * c81 + c53 * c93
-                + c115 * c148 + c119 * c178 + c220 * c267 + c226 * c321 + c391 * c448
-                + c401 * c509 + c579 * c640 + c591 * c701 + c771 * c832 + c783 * c893
-                + c963 * c1024 + c975 * c1085 + c1155 * c1216 + c1167 * c1277
-                + c1347 * c1408 + c1359 * c1469 + c1539 * c1600 + c1551 * c1661
-                + c1731 * c1792 + c1743 * c1853 + c1923 * c1984 + c1935 * c2045
-                + c2115 * c2176 + c2127 * c2237 + c2307 * c2368 + c2319 * c2429
-                + c2499 * c2560 + c2511 * c2621 + c2691 * c2752 + c2703 * c2813
-                + c2883 * c2944 + c2895 * c3005 + c3075 * c3136 + c3087 * c3197
-                + c3267 * c3328 + c3279 * c3389 + c3459 * c3520 + c3471 * c3581
-                + c3459 * c3642 + c3471 * c3702 + T::constant(0.0011111111111111115);
-            let c3768: T = c13 + c0 * T::constant(-0.02)
-                + c2 * T::constant(0.041999999999999996) + c4 * T::constant(-0.02)
-                + c142 * c155 + c172 * c185 + c261 * c274 + c315 * c328 + c442 * c455
-                + c503 * c516 + c634 * c647 + c695 * c708 + c826 * c839 + c887 * c900
-                + c1018 * c1031 + c1079 * c1092 + c1210 * c1223 + c1271 * c1284
-                + c1402 * c1415 + c1463 * c1476 + c1594 * c1607 + c1655 * c1668
-                + c1786 * c1799 + c1847 * c1860 + c1978 * c1991 + c2039 * c2052
-                + c2170 * c2183 + c2231 * c2244 + c2362 * c2375 + c2423 * c2436
-                + c2554 * c2567 + c2615 * c2628 + c2746 * c2759 + c2807 * c2820
-                + c2938 * c2951 + c2999 * c3012 + c3130 * c3143 + c3191 * c3204
-                + c3322 * c3335 + c3383 * c3396 + c3514 * c3527 + c3575 * c3588
-                + c3514 * c3649 + c3575 * c3709 + c3759;
-            let c3769: T = T::constant(-0.02) + c113 * c155 + c117 * c185 + c218 * c274
-                + c224 * c328 + c389 * c455 + c399 * c516 + c577 * c647 + c589 * c708
-                + c769 * c839 + c781 * c900 + c961 * c1031 + c973 * c1092 + c1153 * c1223
-                + c1165 * c1284 + c1345 * c1415 + c1357 * c1476 + c1537 * c1607
-                + c1549 * c1668 + c1729 * c1799 + c1741 * c1860 + c1921 * c1991
-                + c1933 * c2052 + c2113 * c2183 + c2125 * c2244 + c2305 * c2375
-                + c2317 * c2436 + c2497 * c2567 + c2509 * c2628 + c2689 * c2759
-                + c2701 * c2820 + c2881 * c2951 + c2893 * c3012 + c3073 * c3143
-                + c3085 * c3204 + c3265 * c3335 + c3277 * c3396 + c3457 * c3527
-                + c3469 * c3588 + c3457 * c3649 + c3469 * c3709
-                + T::constant(0.0011111111111111115);
-            let c3770: T = c115 * c155 + c119 * c185 + c220 * c274 + c226 * c328
-                + c391 * c455 + c401 * c516 + c579 * c647 + c591 * c708 + c771 * c839
-                + c783 * c900 + c963 * c1031 + c975 * c1092 + c1155 * c1223
-                + c1167 * c1284 + c1347 * c1415 + c1359 * c1476 + c1539 * c1607
-                + c1551 * c1668 + c1731 * c1799 + c1743 * c1860 + c1923 * c1991
-                + c1935 * c2052 + c2115 * c2183 + c2127 * c2244 + c2307 * c2375
-                + c2319 * c2436 + c2499 * c2567 + c2511 * c2628 + c2691 * c2759
-                + c2703 * c2820 + c2883 * c2951 + c2895 * c3012 + c3075 * c3143
-                + c3087 * c3204 + c3267 * c3335 + c3279 * c3396 + c3459 * c3527
-                + c3471 * c3588 + c3459 * c3649 + c3471 * c3709
-                + T::constant(-0.0011111111111111115);
-            let c3771: T = T::constant(0.041999999999999996) + c102 * c155 + c104 * c185
-                + c221 * c274 + c227 * c328 + c392 * c455 + c402 * c516 + c580 * c647
-                + c592 * c708 + c772 * c839 + c784 * c900 + c964 * c1031 + c976 * c1092
-                + c1156 * c1223 + c1168 * c1284 + c1348 * c1415 + c1360 * c1476
-                + c1540 * c1607 + c1552 * c1668 + c1732 * c1799 + c1744 * c1860
-                + c1924 * c1991 + c1936 * c2052 + c2116 * c2183 + c2128 * c2244
-                + c2308 * c2375 + c2320 * c2436 + c2500 * c2567 + c2512 * c2628
-                + c2692 * c2759 + c2704 * c2820 + c2884 * c2951 + c2896 * c3012
-                + c3076 * c3143 + c3088 * c3204 + c3268 * c3335 + c3280 * c3396
-                + c3460 * c3527 + c3472 * c3588 + c3460 * c3649 + c3472 * c3709
-                + T::constant(0.0011111111111111115);
-            let c3772: T = c17 + c1 * T::constant(-0.02)
-                + c3 * T::constant(0.041999999999999996) + c5 * T::constant(-0.02)
-                + c142 * c163 + c172 * c194 + c261 * c283 + c315 * c337 + c442 * c464
-                + c503 * c525 + c634 * c656 + c695 * c717 + c826 * c848 + c887 * c909
-                + c1018 * c1040 + c1079 * c1101 + c1210 * c1232 + c1271 * c1293
-                + c1402 * c1424 + c1463 * c1485 + c1594 * c1616 + c1655 * c1677
-                + c1786 * c1808 + c1847 * c1869 + c1978 * c2000 + c2039 * c2061
-                + c2170 * c2192 + c2231 * c2253 + c2362 * c2384 + c2423 * c2445
-                + c2554 * c2576 + c2615 * c2637 + c2746 * c2768 + c2807 * c2829
-                + c2938 * c2960 + c2999 * c3021 + c3130 * c3152 + c3191 * c3213
-                + c3322 * c3344 + c3383 * c3405 + c3514 * c3536 + c3575 * c3597
-                + c3514 * c3658 + c3575 * c3718 + c3763;
-            let c3773: T = c113 * c163 + c117 * c194 + c218 * c283 + c224 * c337
-                + c389 * c464 + c399 * c525 + c577 * c656 + c589 * c717 + c769 * c848
-                + c781 * c909 + c961 * c1040 + c973 * c1101 + c1153 * c1232
-                + c1165 * c1293 + c1345 * c1424 + c1357 * c1485 + c1537 * c1616
-                + c1549 * c1677 + c1729 * c1808 + c1741 * c1869 + c1921 * c2000
-                + c1933 * c2061 + c2113 * c2192 + c2125 * c2253 + c2305 * c2384
-                + c2317 * c2445 + c2497 * c2576 + c2509 * c2637 + c2689 * c2768
-                + c2701 * c2829 + c2881 * c2960 + c2893 * c3021 + c3073 * c3152
-                + c3085 * c3213 + c3265 * c3344 + c3277 * c3405 + c3457 * c3536
-                + c3469 * c3597 + c3457 * c3658 + c3469 * c3718
-                + T::constant(-0.0011111111111111115);
-            let c3774: T = T::constant(-0.02) + c115 * c163 + c119 * c194 + c220 * c283
-                + c226 * c337 + c391 * c464 + c401 * c525 + c579 * c656 + c591 * c717
-                + c771 * c848 + c783 * c909 + c963 * c1040 + c975 * c1101 + c1155 * c1232
-                + c1167 * c1293 + c1347 * c1424 + c1359 * c1485 + c1539 * c1616
-                + c1551 * c1677 + c1731 * c1808 + c1743 * c1869 + c1923 * c2000
-                + c1935 * c2061 + c2115 * c2192 + c2127 * c2253 + c2307 * c2384
-                + c2319 * c2445 + c2499 * c2576 + c2511 * c2637 + c2691 * c2768
-                + c2703 * c2829 + c2883 * c2960 + c2895 * c3021 + c3075 * c3152
-                + c3087 * c3213 + c3267 * c3344 + c3279 * c3405 + c3459 * c3536
-                + c3471 * c3597 + c3459 * c3658 + c3471 * c3718
-                + T::constant(0.0011111111111111115);
-            let c3775: T = c102 * c163 + c104 * c194 + c221 * c283 + c227 * c337
-                + c392 * c464 + c402 * c525 + c580 * c656 + c592 * c717 + c772 * c848
-                + c784 * c909 + c964 * c1040 + c976 * c1101 + c1156 * c1232
-                + c1168 * c1293 + c1348 * c1424 + c1360 * c1485 + c1540 * c1616
-                + c1552 * c1677 + c1732 * c1808 + c1744 * c1869 + c1924 * c2000
-                + c1936 * c2061 + c2116 * c2192 + c2128 * c2253 + c2308 * c2384
-                + c2320 * c2445 + c2500 * c2576 + c2512 * c2637 + c2692 * c2768
-                + c2704 * c2829 + c2884 * c2960 + c2896 * c3021 + c3076 * c3152
-                + c3088 * c3213 + c3268 * c3344 + c3280 * c3405 + c3460 * c3536
-                + c3472 * c3597 + c3460 * c3658 + c3472 * c3718
-                + T::constant(-0.0011111111111111115);
-            let c3776: T = T::constant(0.041999999999999996) + c103 * c163 + c105 * c194
-                + c222 * c283 + c228 * c337 + c393 * c464 + c403 * c525 + c581 * c656
-                + c593 * c717 + c773 * c848 + c785 * c909 + c965 * c1040 + c977 * c1101
-                + c1157 * c1232 + c1169 * c1293 + c1349 * c1424 + c1361 * c1485
-                + c1541 * c1616 + c1553 * c1677 + c1733 * c1808 + c1745 * c1869
-                + c1925 * c2000 + c1937 * c2061 + c2117 * c2192 + c2129 * c2253
-                + c2309 * c2384 + c2321 * c2445 + c2501 * c2576 + c2513 * c2637
-                + c2693 * c2768 + c2705 * c2829 + c2885 * c2960 + c2897 * c3021
-                + c3077 * c3152 + c3089 * c3213 + c3269 * c3344 + c3281 * c3405
-                + c3461 * c3536 + c3473 * c3597 + c3461 * c3658 + c3473 * c3718
-                + T::constant(0.0011111111111111115);
-            let c3779: T = c13 + c23 + c4 * T::constant(0.022) + c261 * c294
-                + c315 * c348 + c442 * c475 + c503 * c536 + c634 * c667 + c695 * c728
-                + c826 * c859 + c887 * c920 + c1018 * c1051 + c1079 * c1112
-                + c1210 * c1243 + c1271 * c1304 + c1402 * c1435 + c1463 * c1496
-                + c1594 * c1627 + c1655 * c1688 + c1786 * c1819 + c1847 * c1880
-                + c1978 * c2011 + c2039 * c2072 + c2170 * c2203 + c2231 * c2264
-                + c2362 * c2395 + c2423 * c2456 + c2554 * c2587 + c2615 * c2648
-                + c2746 * c2779 + c2807 * c2840 + c2938 * c2971 + c2999 * c3032
-                + c3130 * c3163 + c3191 * c3224 + c3322 * c3355 + c3383 * c3416
-                + c3514 * c3547 + c3575 * c3608 + c3514 * c3669 + c3575 * c3729
-                + c3757 * T::constant(-1.2);
-            let c3781: T = c218 * c294 + c224 * c348 + c389 * c475 + c399 * c536
-                + c577 * c667 + c589 * c728 + c769 * c859 + c781 * c920 + c961 * c1051
-                + c973 * c1112 + c1153 * c1243 + c1165 * c1304 + c1345 * c1435
-                + c1357 * c1496 + c1537 * c1627 + c1549 * c1688 + c1729 * c1819
-                + c1741 * c1880 + c1921 * c2011 + c1933 * c2072 + c2113 * c2203
-                + c2125 * c2264 + c2305 * c2395 + c2317 * c2456 + c2497 * c2587
-                + c2509 * c2648 + c2689 * c2779 + c2701 * c2840 + c2881 * c2971
-                + c2893 * c3032 + c3073 * c3163 + c3085 * c3224 + c3265 * c3355
-                + c3277 * c3416 + c3457 * c3547 + c3469 * c3608 + c3457 * c3669
-                + c3469 * c3729 + T::constant(0.020000000000000004);
-            let c3783: T = c220 * c294 + c226 * c348 + c391 * c475 + c401 * c536
-                + c579 * c667 + c591 * c728 + c771 * c859 + c783 * c920 + c963 * c1051
-                + c975 * c1112 + c1155 * c1243 + c1167 * c1304 + c1347 * c1435
-                + c1359 * c1496 + c1539 * c1627 + c1551 * c1688 + c1731 * c1819
-                + c1743 * c1880 + c1923 * c2011 + c1935 * c2072 + c2115 * c2203
-                + c2127 * c2264 + c2307 * c2395 + c2319 * c2456 + c2499 * c2587
-                + c2511 * c2648 + c2691 * c2779 + c2703 * c2840 + c2883 * c2971
-                + c2895 * c3032 + c3075 * c3163 + c3087 * c3224 + c3267 * c3355
-                + c3279 * c3416 + c3459 * c3547 + c3471 * c3608 + c3459 * c3669
-                + c3471 * c3729 + T::constant(-0.020000000000000004);
-            let c3784: T = T::constant(-0.02) + c221 * c294 + c227 * c348 + c392 * c475
-                + c402 * c536 + c580 * c667 + c592 * c728 + c772 * c859 + c784 * c920
-                + c964 * c1051 + c976 * c1112 + c1156 * c1243 + c1168 * c1304
-                + c1348 * c1435 + c1360 * c1496 + c1540 * c1627 + c1552 * c1688
-                + c1732 * c1819 + c1744 * c1880 + c1924 * c2011 + c1936 * c2072
-                + c2116 * c2203 + c2128 * c2264 + c2308 * c2395 + c2320 * c2456
-                + c2500 * c2587 + c2512 * c2648 + c2692 * c2779 + c2704 * c2840
-                + c2884 * c2971 + c2896 * c3032 + c3076 * c3163 + c3088 * c3224
-                + c3268 * c3355 + c3280 * c3416 + c3460 * c3547 + c3472 * c3608
-                + c3460 * c3669 + c3472 * c3729 + T::constant(0.020000000000000004);
-            let c3785: T = c222 * c294 + c228 * c348 + c393 * c475 + c403 * c536
-                + c581 * c667 + c593 * c728 + c773 * c859 + c785 * c920 + c965 * c1051
-                + c977 * c1112 + c1157 * c1243 + c1169 * c1304 + c1349 * c1435
-                + c1361 * c1496 + c1541 * c1627 + c1553 * c1688 + c1733 * c1819
-                + c1745 * c1880 + c1925 * c2011 + c1937 * c2072 + c2117 * c2203
-                + c2129 * c2264 + c2309 * c2395 + c2321 * c2456 + c2501 * c2587
-                + c2513 * c2648 + c2693 * c2779 + c2705 * c2840 + c2885 * c2971
-                + c2897 * c3032 + c3077 * c3163 + c3089 * c3224 + c3269 * c3355
-                + c3281 * c3416 + c3461 * c3547 + c3473 * c3608 + c3461 * c3669
-                + c3473 * c3729 + T::constant(-0.020000000000000004);
-            let c3787: T = T::constant(0.022) + c207 * c294 + c209 * c348 + c395 * c475
-                + c405 * c536 + c584 * c667 + c596 * c728 + c776 * c859 + c788 * c920
-                + c968 * c1051 + c980 * c1112 + c1160 * c1243 + c1172 * c1304
-                + c1352 * c1435 + c1364 * c1496 + c1544 * c1627 + c1556 * c1688
-                + c1736 * c1819 + c1748 * c1880 + c1928 * c2011 + c1940 * c2072
-                + c2120 * c2203 + c2132 * c2264 + c2312 * c2395 + c2324 * c2456
-                + c2504 * c2587 + c2516 * c2648 + c2696 * c2779 + c2708 * c2840
-                + c2888 * c2971 + c2900 * c3032 + c3080 * c3163 + c3092 * c3224
-                + c3272 * c3355 + c3284 * c3416 + c3464 * c3547 + c3476 * c3608
-                + c3464 * c3669 + c3476 * c3729 + T::constant(0.36);
-            let c3790: T = c17 + c27 + c5 * T::constant(0.022) + c261 * c304
-                + c315 * c361 + c442 * c488 + c503 * c549 + c634 * c680 + c695 * c741
-                + c826 * c872 + c887 * c933 + c1018 * c1064 + c1079 * c1125
-                + c1210 * c1256 + c1271 * c1317 + c1402 * c1448 + c1463 * c1509
-                + c1594 * c1640 + c1655 * c1701 + c1786 * c1832 + c1847 * c1893
-                + c1978 * c2024 + c2039 * c2085 + c2170 * c2216 + c2231 * c2277
-                + c2362 * c2408 + c2423 * c2469 + c2554 * c2600 + c2615 * c2661
-                + c2746 * c2792 + c2807 * c2853 + c2938 * c2984 + c2999 * c3045
-                + c3130 * c3176 + c3191 * c3237 + c3322 * c3368 + c3383 * c3429
-                + c3514 * c3560 + c3575 * c3621 + c3514 * c3682 + c3575 * c3742
-                + c3757 * T::constant(1.2);
-            let c3791: T = c218 * c304 + c224 * c361 + c389 * c488 + c399 * c549
-                + c577 * c680 + c589 * c741 + c769 * c872 + c781 * c933 + c961 * c1064
-                + c973 * c1125 + c1153 * c1256 + c1165 * c1317 + c1345 * c1448
-                + c1357 * c1509 + c1537 * c1640 + c1549 * c1701 + c1729 * c1832
-                + c1741 * c1893 + c1921 * c2024 + c1933 * c2085 + c2113 * c2216
-                + c2125 * c2277 + c2305 * c2408 + c2317 * c2469 + c2497 * c2600
-                + c2509 * c2661 + c2689 * c2792 + c2701 * c2853 + c2881 * c2984
-                + c2893 * c3045 + c3073 * c3176 + c3085 * c3237 + c3265 * c3368
-                + c3277 * c3429 + c3457 * c3560 + c3469 * c3621 + c3457 * c3682
-                + c3469 * c3742 + T::constant(-0.020000000000000004);
-            let c3792: T = c220 * c304 + c226 * c361 + c391 * c488 + c401 * c549
-                + c579 * c680 + c591 * c741 + c771 * c872 + c783 * c933 + c963 * c1064
-                + c975 * c1125 + c1155 * c1256 + c1167 * c1317 + c1347 * c1448
-                + c1359 * c1509 + c1539 * c1640 + c1551 * c1701 + c1731 * c1832
-                + c1743 * c1893 + c1923 * c2024 + c1935 * c2085 + c2115 * c2216
-                + c2127 * c2277 + c2307 * c2408 + c2319 * c2469 + c2499 * c2600
-                + c2511 * c2661 + c2691 * c2792 + c2703 * c2853 + c2883 * c2984
-                + c2895 * c3045 + c3075 * c3176 + c3087 * c3237 + c3267 * c3368
-                + c3279 * c3429 + c3459 * c3560 + c3471 * c3621 + c3459 * c3682
-                + c3471 * c3742 + T::constant(0.020000000000000004);
-            let c3793: T = c221 * c304 + c227 * c361 + c392 * c488 + c402 * c549
-                + c580 * c680 + c592 * c741 + c772 * c872 + c784 * c933 + c964 * c1064
-                + c976 * c1125 + c1156 * c1256 + c1168 * c1317 + c1348 * c1448
-                + c1360 * c1509 + c1540 * c1640 + c1552 * c1701 + c1732 * c1832
-                + c1744 * c1893 + c1924 * c2024 + c1936 * c2085 + c2116 * c2216
-                + c2128 * c2277 + c2308 * c2408 + c2320 * c2469 + c2500 * c2600
-                + c2512 * c2661 + c2692 * c2792 + c2704 * c2853 + c2884 * c2984
-                + c2896 * c3045 + c3076 * c3176 + c3088 * c3237 + c3268 * c3368
-                + c3280 * c3429 + c3460 * c3560 + c3472 * c3621 + c3460 * c3682
-                + c3472 * c3742 + T::constant(-0.020000000000000004);
-            let c3794: T = T::constant(-0.02) + c222 * c304 + c228 * c361 + c393 * c488
-                + c403 * c549 + c581 * c680 + c593 * c741 + c773 * c872 + c785 * c933
-                + c965 * c1064 + c977 * c1125 + c1157 * c1256 + c1169 * c1317
-                + c1349 * c1448 + c1361 * c1509 + c1541 * c1640 + c1553 * c1701
-                + c1733 * c1832 + c1745 * c1893 + c1925 * c2024 + c1937 * c2085
-                + c2117 * c2216 + c2129 * c2277 + c2309 * c2408 + c2321 * c2469
-                + c2501 * c2600 + c2513 * c2661 + c2693 * c2792 + c2705 * c2853
-                + c2885 * c2984 + c2897 * c3045 + c3077 * c3176 + c3089 * c3237
-                + c3269 * c3368 + c3281 * c3429 + c3461 * c3560 + c3473 * c3621
-                + c3461 * c3682 + c3473 * c3742 + T::constant(0.020000000000000004);
-            let c3796: T = c207 * c304 + c209 * c361 + c395 * c488 + c405 * c549
-                + c584 * c680 + c596 * c741 + c776 * c872 + c788 * c933 + c968 * c1064
-                + c980 * c1125 + c1160 * c1256 + c1172 * c1317 + c1352 * c1448
-                + c1364 * c1509 + c1544 * c1640 + c1556 * c1701 + c1736 * c1832
-                + c1748 * c1893 + c1928 * c2024 + c1940 * c2085 + c2120 * c2216
-                + c2132 * c2277 + c2312 * c2408 + c2324 * c2469 + c2504 * c2600
-                + c2516 * c2661 + c2696 * c2792 + c2708 * c2853 + c2888 * c2984
-                + c2900 * c3045 + c3080 * c3176 + c3092 * c3237 + c3272 * c3368
-                + c3284 * c3429 + c3464 * c3560 + c3476 * c3621 + c3464 * c3682
-                + c3476 * c3742 + T::constant(-0.36);
-            let c3797: T = T::constant(0.022) + c208 * c304 + c210 * c361 + c397 * c488
-                + c407 * c549 + c587 * c680 + c599 * c741 + c779 * c872 + c791 * c933
-                + c971 * c1064 + c983 * c1125 + c1163 * c1256 + c1175 * c1317
-                + c1355 * c1448 + c1367 * c1509 + c1547 * c1640 + c1559 * c1701
-                + c1739 * c1832 + c1751 * c1893 + c1931 * c2024 + c1943 * c2085
-                + c2123 * c2216 + c2135 * c2277 + c2315 * c2408 + c2327 * c2469
-                + c2507 * c2600 + c2519 * c2661 + c2699 * c2792 + c2711 * c2853
-                + c2891 * c2984 + c2903 * c3045 + c3083 * c3176 + c3095 * c3237
-                + c3275 * c3368 + c3287 * c3429 + c3467 * c3560 + c3479 * c3621
-                + c3467 * c3682 + c3479 * c3742 + T::constant(0.36);
-            qp.h[0][0] = c3762;
-            qp.h[1][0] = c3766;
-            qp.h[0][1] = c3766;
-            qp.h[1][1] = c3767;
-            qp.h[2][0] = c3769;
-            qp.h[0][2] = c3769;
-            qp.h[2][1] = c3770;
-            qp.h[1][2] = c3770;
-            qp.h[2][2] = c3771;
-            qp.h[3][0] = c3773;
-            qp.h[0][3] = c3773;
-            qp.h[3][1] = c3774;
-            qp.h[1][3] = c3774;
-            qp.h[3][2] = c3775;
-            qp.h[2][3] = c3775;
-            qp.h[3][3] = c3776;
-            qp.h[4][0] = c3781;
-            qp.h[0][4] = c3781;
-            qp.h[4][1] = c3783;
-            qp.h[1][4] = c3783;
-            qp.h[4][2] = c3784;
-            qp.h[2][4] = c3784;
-            qp.h[4][3] = c3785;
-            qp.h[3][4] = c3785;
-            qp.h[4][4] = c3787;
-            qp.h[5][0] = c3791;
-            qp.h[0][5] = c3791;
-            qp.h[5][1] = c3792;
-            qp.h[1][5] = c3792;
-            qp.h[5][2] = c3793;
-            qp.h[2][5] = c3793;
-            qp.h[5][3] = c3794;
-            qp.h[3][5] = c3794;
-            qp.h[5][4] = c3796;
-            qp.h[4][5] = c3796;
-            qp.h[5][5] = c3797;
-            qp.g[0] = c3760;
-            qp.g[1] = c3764;
-            qp.g[2] = c3768;
-            qp.g[3] = c3772;
-            qp.g[4] = c3779;
-            qp.g[5] = c3790;
-        }
-    }
-    #[inline(always)]
-    fn bounds(
-        &self,
-        qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 4usize>,
-        reference: &DiffDriveReference<T>,
-        params: &DiffDriveParams<T>,
-    ) {
-        let p = params.scalars();
-        let uprev = reference.previous_input.to_array();
-        let lo: [T; 2usize] = [T::constant(-10.0), T::constant(-10.0)];
-        let hi: [T; 2usize] = [T::constant(10.0), T::constant(10.0)];
-        for j in 0..3usize {
-            for i in 0..2usize {
-                qp.lb[j * 2usize + i] = lo[i];
-                qp.ub[j * 2usize + i] = hi[i];
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 4usize>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &DiffDriveReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c0: T = moves[0][0];
+                let c1: T = moves[0][1];
+                let c2: T = moves[1][0];
+                let c3: T = moves[1][1];
+                let c4: T = moves[2][0];
+                let c5: T = moves[2][1];
+                let c13: T = uref[0] * T::constant(-0.002);
+                let c17: T = uref[1] * T::constant(-0.002);
+                let c23: T = c2 * T::constant(-0.02);
+                let c27: T = c3 * T::constant(-0.02);
+                let c50: T = self.jac[0][2];
+                let c51: T = self.jac[0][3];
+                let c52: T = self.jac[0][4];
+                let c53: T = self.jac[0][5];
+                let c74: T = self.obs[0][0] - reference.track[0][0];
+                let c76: T = c50 * T::constant(20.0);
+                let c81: T = c51 * T::constant(20.0);
+                let c87: T = self.obs[0][1] - reference.track[0][1];
+                let c88: T = c52 * T::constant(20.0);
+                let c93: T = c53 * T::constant(20.0);
+                let c100: T = self.jac[1][0];
+                let c101: T = self.jac[1][1];
+                let c102: T = self.jac[1][2];
+                let c103: T = self.jac[1][3];
+                let c104: T = self.jac[1][4];
+                let c105: T = self.jac[1][5];
+                let c113: T = c50 + T::constant(-0.01666666666666667) * c100;
+                let c115: T = c51 + T::constant(0.01666666666666667) * c100;
+                let c117: T = c52 + T::constant(-0.01666666666666667) * c101;
+                let c119: T = c53 + T::constant(0.01666666666666667) * c101;
+                let c142: T = self.obs[1][0] - reference.track[1][0];
+                let c143: T = T::constant(20.0) * c113;
+                let c148: T = T::constant(20.0) * c115;
+                let c155: T = T::constant(20.0) * c102;
+                let c163: T = T::constant(20.0) * c103;
+                let c172: T = self.obs[1][1] - reference.track[1][1];
+                let c173: T = T::constant(20.0) * c117;
+                let c178: T = T::constant(20.0) * c119;
+                let c185: T = T::constant(20.0) * c104;
+                let c194: T = T::constant(20.0) * c105;
+                let c205: T = self.jac[2][0];
+                let c206: T = self.jac[2][1];
+                let c207: T = self.jac[2][2];
+                let c208: T = self.jac[2][3];
+                let c209: T = self.jac[2][4];
+                let c210: T = self.jac[2][5];
+                let c217: T = T::constant(-0.01666666666666667) * c205;
+                let c218: T = c113 + c217;
+                let c219: T = T::constant(0.01666666666666667) * c205;
+                let c220: T = c115 + c219;
+                let c221: T = c102 + c217;
+                let c222: T = c103 + c219;
+                let c223: T = T::constant(-0.01666666666666667) * c206;
+                let c224: T = c117 + c223;
+                let c225: T = T::constant(0.01666666666666667) * c206;
+                let c226: T = c119 + c225;
+                let c227: T = c104 + c223;
+                let c228: T = c105 + c225;
+                let c261: T = self.obs[2][0] - reference.track[2][0];
+                let c262: T = T::constant(20.0) * c218;
+                let c267: T = T::constant(20.0) * c220;
+                let c274: T = T::constant(20.0) * c221;
+                let c283: T = T::constant(20.0) * c222;
+                let c294: T = T::constant(20.0) * c207;
+                let c304: T = T::constant(20.0) * c208;
+                let c315: T = self.obs[2][1] - reference.track[2][1];
+                let c316: T = T::constant(20.0) * c224;
+                let c321: T = T::constant(20.0) * c226;
+                let c328: T = T::constant(20.0) * c227;
+                let c337: T = T::constant(20.0) * c228;
+                let c348: T = T::constant(20.0) * c209;
+                let c361: T = T::constant(20.0) * c210;
+                let c376: T = self.jac[3][0];
+                let c377: T = self.jac[3][1];
+                let c388: T = T::constant(-0.01666666666666667) * c376;
+                let c389: T = c218 + c388;
+                let c390: T = T::constant(0.01666666666666667) * c376;
+                let c391: T = c220 + c390;
+                let c392: T = c221 + c388;
+                let c393: T = c222 + c390;
+                let c395: T = self.jac[3][2] + (c207 + c388);
+                let c397: T = self.jac[3][3] + (c208 + c390);
+                let c398: T = T::constant(-0.01666666666666667) * c377;
+                let c399: T = c224 + c398;
+                let c400: T = T::constant(0.01666666666666667) * c377;
+                let c401: T = c226 + c400;
+                let c402: T = c227 + c398;
+                let c403: T = c228 + c400;
+                let c405: T = self.jac[3][4] + (c209 + c398);
+                let c407: T = self.jac[3][5] + (c210 + c400);
+                let c442: T = self.obs[3][0] - reference.track[3][0];
+                let c443: T = T::constant(20.0) * c389;
+                let c448: T = T::constant(20.0) * c391;
+                let c455: T = T::constant(20.0) * c392;
+                let c464: T = T::constant(20.0) * c393;
+                let c475: T = T::constant(20.0) * c395;
+                let c488: T = T::constant(20.0) * c397;
+                let c503: T = self.obs[3][1] - reference.track[3][1];
+                let c504: T = T::constant(20.0) * c399;
+                let c509: T = T::constant(20.0) * c401;
+                let c516: T = T::constant(20.0) * c402;
+                let c525: T = T::constant(20.0) * c403;
+                let c536: T = T::constant(20.0) * c405;
+                let c549: T = T::constant(20.0) * c407;
+                let c564: T = self.jac[4][0];
+                let c565: T = self.jac[4][1];
+                let c576: T = T::constant(-0.01666666666666667) * c564;
+                let c577: T = c389 + c576;
+                let c578: T = T::constant(0.01666666666666667) * c564;
+                let c579: T = c391 + c578;
+                let c580: T = c392 + c576;
+                let c581: T = c393 + c578;
+                let c584: T = self.jac[4][2]
+                    + (c395 + T::constant(-0.03333333333333334) * c564);
+                let c587: T = self.jac[4][3]
+                    + (c397 + T::constant(0.03333333333333334) * c564);
+                let c588: T = T::constant(-0.01666666666666667) * c565;
+                let c589: T = c399 + c588;
+                let c590: T = T::constant(0.01666666666666667) * c565;
+                let c591: T = c401 + c590;
+                let c592: T = c402 + c588;
+                let c593: T = c403 + c590;
+                let c596: T = self.jac[4][4]
+                    + (c405 + T::constant(-0.03333333333333334) * c565);
+                let c599: T = self.jac[4][5]
+                    + (c407 + T::constant(0.03333333333333334) * c565);
+                let c634: T = self.obs[4][0] - reference.track[4][0];
+                let c635: T = T::constant(20.0) * c577;
+                let c640: T = T::constant(20.0) * c579;
+                let c647: T = T::constant(20.0) * c580;
+                let c656: T = T::constant(20.0) * c581;
+                let c667: T = T::constant(20.0) * c584;
+                let c680: T = T::constant(20.0) * c587;
+                let c695: T = self.obs[4][1] - reference.track[4][1];
+                let c696: T = T::constant(20.0) * c589;
+                let c701: T = T::constant(20.0) * c591;
+                let c708: T = T::constant(20.0) * c592;
+                let c717: T = T::constant(20.0) * c593;
+                let c728: T = T::constant(20.0) * c596;
+                let c741: T = T::constant(20.0) * c599;
+                let c756: T = self.jac[5][0];
+                let c757: T = self.jac[5][1];
+                let c768: T = T::constant(-0.01666666666666667) * c756;
+                let c769: T = c577 + c768;
+                let c770: T = T::constant(0.01666666666666667) * c756;
+                let c771: T = c579 + c770;
+                let c772: T = c580 + c768;
+                let c773: T = c581 + c770;
+                let c776: T = self.jac[5][2]
+                    + (c584 + T::constant(-0.05000000000000001) * c756);
+                let c779: T = self.jac[5][3]
+                    + (c587 + T::constant(0.05000000000000001) * c756);
+                let c780: T = T::constant(-0.01666666666666667) * c757;
+                let c781: T = c589 + c780;
+                let c782: T = T::constant(0.01666666666666667) * c757;
+                let c783: T = c591 + c782;
+                let c784: T = c592 + c780;
+                let c785: T = c593 + c782;
+                let c788: T = self.jac[5][4]
+                    + (c596 + T::constant(-0.05000000000000001) * c757);
+                let c791: T = self.jac[5][5]
+                    + (c599 + T::constant(0.05000000000000001) * c757);
+                let c826: T = self.obs[5][0] - reference.track[5][0];
+                let c827: T = T::constant(20.0) * c769;
+                let c832: T = T::constant(20.0) * c771;
+                let c839: T = T::constant(20.0) * c772;
+                let c848: T = T::constant(20.0) * c773;
+                let c859: T = T::constant(20.0) * c776;
+                let c872: T = T::constant(20.0) * c779;
+                let c887: T = self.obs[5][1] - reference.track[5][1];
+                let c888: T = T::constant(20.0) * c781;
+                let c893: T = T::constant(20.0) * c783;
+                let c900: T = T::constant(20.0) * c784;
+                let c909: T = T::constant(20.0) * c785;
+                let c920: T = T::constant(20.0) * c788;
+                let c933: T = T::constant(20.0) * c791;
+                let c948: T = self.jac[6][0];
+                let c949: T = self.jac[6][1];
+                let c960: T = T::constant(-0.01666666666666667) * c948;
+                let c961: T = c769 + c960;
+                let c962: T = T::constant(0.01666666666666667) * c948;
+                let c963: T = c771 + c962;
+                let c964: T = c772 + c960;
+                let c965: T = c773 + c962;
+                let c968: T = self.jac[6][2]
+                    + (c776 + T::constant(-0.06666666666666668) * c948);
+                let c971: T = self.jac[6][3]
+                    + (c779 + T::constant(0.06666666666666668) * c948);
+                let c972: T = T::constant(-0.01666666666666667) * c949;
+                let c973: T = c781 + c972;
+                let c974: T = T::constant(0.01666666666666667) * c949;
+                let c975: T = c783 + c974;
+                let c976: T = c784 + c972;
+                let c977: T = c785 + c974;
+                let c980: T = self.jac[6][4]
+                    + (c788 + T::constant(-0.06666666666666668) * c949);
+                let c983: T = self.jac[6][5]
+                    + (c791 + T::constant(0.06666666666666668) * c949);
+                let c1018: T = self.obs[6][0] - reference.track[6][0];
+                let c1019: T = T::constant(20.0) * c961;
+                let c1024: T = T::constant(20.0) * c963;
+                let c1031: T = T::constant(20.0) * c964;
+                let c1040: T = T::constant(20.0) * c965;
+                let c1051: T = T::constant(20.0) * c968;
+                let c1064: T = T::constant(20.0) * c971;
+                let c1079: T = self.obs[6][1] - reference.track[6][1];
+                let c1080: T = T::constant(20.0) * c973;
+                let c1085: T = T::constant(20.0) * c975;
+                let c1092: T = T::constant(20.0) * c976;
+                let c1101: T = T::constant(20.0) * c977;
+                let c1112: T = T::constant(20.0) * c980;
+                let c1125: T = T::constant(20.0) * c983;
+                let c1140: T = self.jac[7][0];
+                let c1141: T = self.jac[7][1];
+                let c1152: T = T::constant(-0.01666666666666667) * c1140;
+                let c1153: T = c961 + c1152;
+                let c1154: T = T::constant(0.01666666666666667) * c1140;
+                let c1155: T = c963 + c1154;
+                let c1156: T = c964 + c1152;
+                let c1157: T = c965 + c1154;
+                let c1160: T = self.jac[7][2]
+                    + (c968 + T::constant(-0.08333333333333334) * c1140);
+                let c1163: T = self.jac[7][3]
+                    + (c971 + T::constant(0.08333333333333334) * c1140);
+                let c1164: T = T::constant(-0.01666666666666667) * c1141;
+                let c1165: T = c973 + c1164;
+                let c1166: T = T::constant(0.01666666666666667) * c1141;
+                let c1167: T = c975 + c1166;
+                let c1168: T = c976 + c1164;
+                let c1169: T = c977 + c1166;
+                let c1172: T = self.jac[7][4]
+                    + (c980 + T::constant(-0.08333333333333334) * c1141);
+                let c1175: T = self.jac[7][5]
+                    + (c983 + T::constant(0.08333333333333334) * c1141);
+                let c1210: T = self.obs[7][0] - reference.track[7][0];
+                let c1211: T = T::constant(20.0) * c1153;
+                let c1216: T = T::constant(20.0) * c1155;
+                let c1223: T = T::constant(20.0) * c1156;
+                let c1232: T = T::constant(20.0) * c1157;
+                let c1243: T = T::constant(20.0) * c1160;
+                let c1256: T = T::constant(20.0) * c1163;
+                let c1271: T = self.obs[7][1] - reference.track[7][1];
+                let c1272: T = T::constant(20.0) * c1165;
+                let c1277: T = T::constant(20.0) * c1167;
+                let c1284: T = T::constant(20.0) * c1168;
+                let c1293: T = T::constant(20.0) * c1169;
+                let c1304: T = T::constant(20.0) * c1172;
+                let c1317: T = T::constant(20.0) * c1175;
+                let c1332: T = self.jac[8][0];
+                let c1333: T = self.jac[8][1];
+                let c1344: T = T::constant(-0.01666666666666667) * c1332;
+                let c1345: T = c1153 + c1344;
+                let c1346: T = T::constant(0.01666666666666667) * c1332;
+                let c1347: T = c1155 + c1346;
+                let c1348: T = c1156 + c1344;
+                let c1349: T = c1157 + c1346;
+                let c1352: T = self.jac[8][2] + (c1160 + T::constant(-0.1) * c1332);
+                let c1355: T = self.jac[8][3] + (c1163 + T::constant(0.1) * c1332);
+                let c1356: T = T::constant(-0.01666666666666667) * c1333;
+                let c1357: T = c1165 + c1356;
+                let c1358: T = T::constant(0.01666666666666667) * c1333;
+                let c1359: T = c1167 + c1358;
+                let c1360: T = c1168 + c1356;
+                let c1361: T = c1169 + c1358;
+                let c1364: T = self.jac[8][4] + (c1172 + T::constant(-0.1) * c1333);
+                let c1367: T = self.jac[8][5] + (c1175 + T::constant(0.1) * c1333);
+                let c1402: T = self.obs[8][0] - reference.track[8][0];
+                let c1403: T = T::constant(20.0) * c1345;
+                let c1408: T = T::constant(20.0) * c1347;
+                let c1415: T = T::constant(20.0) * c1348;
+                let c1424: T = T::constant(20.0) * c1349;
+                let c1435: T = T::constant(20.0) * c1352;
+                let c1448: T = T::constant(20.0) * c1355;
+                let c1463: T = self.obs[8][1] - reference.track[8][1];
+                let c1464: T = T::constant(20.0) * c1357;
+                let c1469: T = T::constant(20.0) * c1359;
+                let c1476: T = T::constant(20.0) * c1360;
+                let c1485: T = T::constant(20.0) * c1361;
+                let c1496: T = T::constant(20.0) * c1364;
+                let c1509: T = T::constant(20.0) * c1367;
+                let c1524: T = self.jac[9][0];
+                let c1525: T = self.jac[9][1];
+                let c1536: T = T::constant(-0.01666666666666667) * c1524;
+                let c1537: T = c1345 + c1536;
+                let c1538: T = T::constant(0.01666666666666667) * c1524;
+                let c1539: T = c1347 + c1538;
+                let c1540: T = c1348 + c1536;
+                let c1541: T = c1349 + c1538;
+                let c1544: T = self.jac[9][2]
+                    + (c1352 + T::constant(-0.11666666666666667) * c1524);
+                let c1547: T = self.jac[9][3]
+                    + (c1355 + T::constant(0.11666666666666667) * c1524);
+                let c1548: T = T::constant(-0.01666666666666667) * c1525;
+                let c1549: T = c1357 + c1548;
+                let c1550: T = T::constant(0.01666666666666667) * c1525;
+                let c1551: T = c1359 + c1550;
+                let c1552: T = c1360 + c1548;
+                let c1553: T = c1361 + c1550;
+                let c1556: T = self.jac[9][4]
+                    + (c1364 + T::constant(-0.11666666666666667) * c1525);
+                let c1559: T = self.jac[9][5]
+                    + (c1367 + T::constant(0.11666666666666667) * c1525);
+                let c1594: T = self.obs[9][0] - reference.track[9][0];
+                let c1595: T = T::constant(20.0) * c1537;
+                let c1600: T = T::constant(20.0) * c1539;
+                let c1607: T = T::constant(20.0) * c1540;
+                let c1616: T = T::constant(20.0) * c1541;
+                let c1627: T = T::constant(20.0) * c1544;
+                let c1640: T = T::constant(20.0) * c1547;
+                let c1655: T = self.obs[9][1] - reference.track[9][1];
+                let c1656: T = T::constant(20.0) * c1549;
+                let c1661: T = T::constant(20.0) * c1551;
+                let c1668: T = T::constant(20.0) * c1552;
+                let c1677: T = T::constant(20.0) * c1553;
+                let c1688: T = T::constant(20.0) * c1556;
+                let c1701: T = T::constant(20.0) * c1559;
+                let c1716: T = self.jac[10][0];
+                let c1717: T = self.jac[10][1];
+                let c1728: T = T::constant(-0.01666666666666667) * c1716;
+                let c1729: T = c1537 + c1728;
+                let c1730: T = T::constant(0.01666666666666667) * c1716;
+                let c1731: T = c1539 + c1730;
+                let c1732: T = c1540 + c1728;
+                let c1733: T = c1541 + c1730;
+                let c1736: T = self.jac[10][2]
+                    + (c1544 + T::constant(-0.13333333333333333) * c1716);
+                let c1739: T = self.jac[10][3]
+                    + (c1547 + T::constant(0.13333333333333333) * c1716);
+                let c1740: T = T::constant(-0.01666666666666667) * c1717;
+                let c1741: T = c1549 + c1740;
+                let c1742: T = T::constant(0.01666666666666667) * c1717;
+                let c1743: T = c1551 + c1742;
+                let c1744: T = c1552 + c1740;
+                let c1745: T = c1553 + c1742;
+                let c1748: T = self.jac[10][4]
+                    + (c1556 + T::constant(-0.13333333333333333) * c1717);
+                let c1751: T = self.jac[10][5]
+                    + (c1559 + T::constant(0.13333333333333333) * c1717);
+                let c1786: T = self.obs[10][0] - reference.track[10][0];
+                let c1787: T = T::constant(20.0) * c1729;
+                let c1792: T = T::constant(20.0) * c1731;
+                let c1799: T = T::constant(20.0) * c1732;
+                let c1808: T = T::constant(20.0) * c1733;
+                let c1819: T = T::constant(20.0) * c1736;
+                let c1832: T = T::constant(20.0) * c1739;
+                let c1847: T = self.obs[10][1] - reference.track[10][1];
+                let c1848: T = T::constant(20.0) * c1741;
+                let c1853: T = T::constant(20.0) * c1743;
+                let c1860: T = T::constant(20.0) * c1744;
+                let c1869: T = T::constant(20.0) * c1745;
+                let c1880: T = T::constant(20.0) * c1748;
+                let c1893: T = T::constant(20.0) * c1751;
+                let c1908: T = self.jac[11][0];
+                let c1909: T = self.jac[11][1];
+                let c1920: T = T::constant(-0.01666666666666667) * c1908;
+                let c1921: T = c1729 + c1920;
+                let c1922: T = T::constant(0.01666666666666667) * c1908;
+                let c1923: T = c1731 + c1922;
+                let c1924: T = c1732 + c1920;
+                let c1925: T = c1733 + c1922;
+                let c1928: T = self.jac[11][2] + (c1736 + T::constant(-0.15) * c1908);
+                let c1931: T = self.jac[11][3] + (c1739 + T::constant(0.15) * c1908);
+                let c1932: T = T::constant(-0.01666666666666667) * c1909;
+                let c1933: T = c1741 + c1932;
+                let c1934: T = T::constant(0.01666666666666667) * c1909;
+                let c1935: T = c1743 + c1934;
+                let c1936: T = c1744 + c1932;
+                let c1937: T = c1745 + c1934;
+                let c1940: T = self.jac[11][4] + (c1748 + T::constant(-0.15) * c1909);
+                let c1943: T = self.jac[11][5] + (c1751 + T::constant(0.15) * c1909);
+                let c1978: T = self.obs[11][0] - reference.track[11][0];
+                let c1979: T = T::constant(20.0) * c1921;
+                let c1984: T = T::constant(20.0) * c1923;
+                let c1991: T = T::constant(20.0) * c1924;
+                let c2000: T = T::constant(20.0) * c1925;
+                let c2011: T = T::constant(20.0) * c1928;
+                let c2024: T = T::constant(20.0) * c1931;
+                let c2039: T = self.obs[11][1] - reference.track[11][1];
+                let c2040: T = T::constant(20.0) * c1933;
+                let c2045: T = T::constant(20.0) * c1935;
+                let c2052: T = T::constant(20.0) * c1936;
+                let c2061: T = T::constant(20.0) * c1937;
+                let c2072: T = T::constant(20.0) * c1940;
+                let c2085: T = T::constant(20.0) * c1943;
+                let c2100: T = self.jac[12][0];
+                let c2101: T = self.jac[12][1];
+                let c2112: T = T::constant(-0.01666666666666667) * c2100;
+                let c2113: T = c1921 + c2112;
+                let c2114: T = T::constant(0.01666666666666667) * c2100;
+                let c2115: T = c1923 + c2114;
+                let c2116: T = c1924 + c2112;
+                let c2117: T = c1925 + c2114;
+                let c2120: T = self.jac[12][2]
+                    + (c1928 + T::constant(-0.16666666666666666) * c2100);
+                let c2123: T = self.jac[12][3]
+                    + (c1931 + T::constant(0.16666666666666666) * c2100);
+                let c2124: T = T::constant(-0.01666666666666667) * c2101;
+                let c2125: T = c1933 + c2124;
+                let c2126: T = T::constant(0.01666666666666667) * c2101;
+                let c2127: T = c1935 + c2126;
+                let c2128: T = c1936 + c2124;
+                let c2129: T = c1937 + c2126;
+                let c2132: T = self.jac[12][4]
+                    + (c1940 + T::constant(-0.16666666666666666) * c2101);
+                let c2135: T = self.jac[12][5]
+                    + (c1943 + T::constant(0.16666666666666666) * c2101);
+                let c2170: T = self.obs[12][0] - reference.track[12][0];
+                let c2171: T = T::constant(20.0) * c2113;
+                let c2176: T = T::constant(20.0) * c2115;
+                let c2183: T = T::constant(20.0) * c2116;
+                let c2192: T = T::constant(20.0) * c2117;
+                let c2203: T = T::constant(20.0) * c2120;
+                let c2216: T = T::constant(20.0) * c2123;
+                let c2231: T = self.obs[12][1] - reference.track[12][1];
+                let c2232: T = T::constant(20.0) * c2125;
+                let c2237: T = T::constant(20.0) * c2127;
+                let c2244: T = T::constant(20.0) * c2128;
+                let c2253: T = T::constant(20.0) * c2129;
+                let c2264: T = T::constant(20.0) * c2132;
+                let c2277: T = T::constant(20.0) * c2135;
+                let c2292: T = self.jac[13][0];
+                let c2293: T = self.jac[13][1];
+                let c2304: T = T::constant(-0.01666666666666667) * c2292;
+                let c2305: T = c2113 + c2304;
+                let c2306: T = T::constant(0.01666666666666667) * c2292;
+                let c2307: T = c2115 + c2306;
+                let c2308: T = c2116 + c2304;
+                let c2309: T = c2117 + c2306;
+                let c2312: T = self.jac[13][2]
+                    + (c2120 + T::constant(-0.18333333333333332) * c2292);
+                let c2315: T = self.jac[13][3]
+                    + (c2123 + T::constant(0.18333333333333332) * c2292);
+                let c2316: T = T::constant(-0.01666666666666667) * c2293;
+                let c2317: T = c2125 + c2316;
+                let c2318: T = T::constant(0.01666666666666667) * c2293;
+                let c2319: T = c2127 + c2318;
+                let c2320: T = c2128 + c2316;
+                let c2321: T = c2129 + c2318;
+                let c2324: T = self.jac[13][4]
+                    + (c2132 + T::constant(-0.18333333333333332) * c2293);
+                let c2327: T = self.jac[13][5]
+                    + (c2135 + T::constant(0.18333333333333332) * c2293);
+                let c2362: T = self.obs[13][0] - reference.track[13][0];
+                let c2363: T = T::constant(20.0) * c2305;
+                let c2368: T = T::constant(20.0) * c2307;
+                let c2375: T = T::constant(20.0) * c2308;
+                let c2384: T = T::constant(20.0) * c2309;
+                let c2395: T = T::constant(20.0) * c2312;
+                let c2408: T = T::constant(20.0) * c2315;
+                let c2423: T = self.obs[13][1] - reference.track[13][1];
+                let c2424: T = T::constant(20.0) * c2317;
+                let c2429: T = T::constant(20.0) * c2319;
+                let c2436: T = T::constant(20.0) * c2320;
+                let c2445: T = T::constant(20.0) * c2321;
+                let c2456: T = T::constant(20.0) * c2324;
+                let c2469: T = T::constant(20.0) * c2327;
+                let c2484: T = self.jac[14][0];
+                let c2485: T = self.jac[14][1];
+                let c2496: T = T::constant(-0.01666666666666667) * c2484;
+                let c2497: T = c2305 + c2496;
+                let c2498: T = T::constant(0.01666666666666667) * c2484;
+                let c2499: T = c2307 + c2498;
+                let c2500: T = c2308 + c2496;
+                let c2501: T = c2309 + c2498;
+                let c2504: T = self.jac[14][2]
+                    + (c2312 + T::constant(-0.19999999999999998) * c2484);
+                let c2507: T = self.jac[14][3]
+                    + (c2315 + T::constant(0.19999999999999998) * c2484);
+                let c2508: T = T::constant(-0.01666666666666667) * c2485;
+                let c2509: T = c2317 + c2508;
+                let c2510: T = T::constant(0.01666666666666667) * c2485;
+                let c2511: T = c2319 + c2510;
+                let c2512: T = c2320 + c2508;
+                let c2513: T = c2321 + c2510;
+                let c2516: T = self.jac[14][4]
+                    + (c2324 + T::constant(-0.19999999999999998) * c2485);
+                let c2519: T = self.jac[14][5]
+                    + (c2327 + T::constant(0.19999999999999998) * c2485);
+                let c2554: T = self.obs[14][0] - reference.track[14][0];
+                let c2555: T = T::constant(20.0) * c2497;
+                let c2560: T = T::constant(20.0) * c2499;
+                let c2567: T = T::constant(20.0) * c2500;
+                let c2576: T = T::constant(20.0) * c2501;
+                let c2587: T = T::constant(20.0) * c2504;
+                let c2600: T = T::constant(20.0) * c2507;
+                let c2615: T = self.obs[14][1] - reference.track[14][1];
+                let c2616: T = T::constant(20.0) * c2509;
+                let c2621: T = T::constant(20.0) * c2511;
+                let c2628: T = T::constant(20.0) * c2512;
+                let c2637: T = T::constant(20.0) * c2513;
+                let c2648: T = T::constant(20.0) * c2516;
+                let c2661: T = T::constant(20.0) * c2519;
+                let c2676: T = self.jac[15][0];
+                let c2677: T = self.jac[15][1];
+                let c2688: T = T::constant(-0.01666666666666667) * c2676;
+                let c2689: T = c2497 + c2688;
+                let c2690: T = T::constant(0.01666666666666667) * c2676;
+                let c2691: T = c2499 + c2690;
+                let c2692: T = c2500 + c2688;
+                let c2693: T = c2501 + c2690;
+                let c2696: T = self.jac[15][2]
+                    + (c2504 + T::constant(-0.21666666666666665) * c2676);
+                let c2699: T = self.jac[15][3]
+                    + (c2507 + T::constant(0.21666666666666665) * c2676);
+                let c2700: T = T::constant(-0.01666666666666667) * c2677;
+                let c2701: T = c2509 + c2700;
+                let c2702: T = T::constant(0.01666666666666667) * c2677;
+                let c2703: T = c2511 + c2702;
+                let c2704: T = c2512 + c2700;
+                let c2705: T = c2513 + c2702;
+                let c2708: T = self.jac[15][4]
+                    + (c2516 + T::constant(-0.21666666666666665) * c2677);
+                let c2711: T = self.jac[15][5]
+                    + (c2519 + T::constant(0.21666666666666665) * c2677);
+                let c2746: T = self.obs[15][0] - reference.track[15][0];
+                let c2747: T = T::constant(20.0) * c2689;
+                let c2752: T = T::constant(20.0) * c2691;
+                let c2759: T = T::constant(20.0) * c2692;
+                let c2768: T = T::constant(20.0) * c2693;
+                let c2779: T = T::constant(20.0) * c2696;
+                let c2792: T = T::constant(20.0) * c2699;
+                let c2807: T = self.obs[15][1] - reference.track[15][1];
+                let c2808: T = T::constant(20.0) * c2701;
+                let c2813: T = T::constant(20.0) * c2703;
+                let c2820: T = T::constant(20.0) * c2704;
+                let c2829: T = T::constant(20.0) * c2705;
+                let c2840: T = T::constant(20.0) * c2708;
+                let c2853: T = T::constant(20.0) * c2711;
+                let c2868: T = self.jac[16][0];
+                let c2869: T = self.jac[16][1];
+                let c2880: T = T::constant(-0.01666666666666667) * c2868;
+                let c2881: T = c2689 + c2880;
+                let c2882: T = T::constant(0.01666666666666667) * c2868;
+                let c2883: T = c2691 + c2882;
+                let c2884: T = c2692 + c2880;
+                let c2885: T = c2693 + c2882;
+                let c2888: T = self.jac[16][2]
+                    + (c2696 + T::constant(-0.2333333333333333) * c2868);
+                let c2891: T = self.jac[16][3]
+                    + (c2699 + T::constant(0.2333333333333333) * c2868);
+                let c2892: T = T::constant(-0.01666666666666667) * c2869;
+                let c2893: T = c2701 + c2892;
+                let c2894: T = T::constant(0.01666666666666667) * c2869;
+                let c2895: T = c2703 + c2894;
+                let c2896: T = c2704 + c2892;
+                let c2897: T = c2705 + c2894;
+                let c2900: T = self.jac[16][4]
+                    + (c2708 + T::constant(-0.2333333333333333) * c2869);
+                let c2903: T = self.jac[16][5]
+                    + (c2711 + T::constant(0.2333333333333333) * c2869);
+                let c2938: T = self.obs[16][0] - reference.track[16][0];
+                let c2939: T = T::constant(20.0) * c2881;
+                let c2944: T = T::constant(20.0) * c2883;
+                let c2951: T = T::constant(20.0) * c2884;
+                let c2960: T = T::constant(20.0) * c2885;
+                let c2971: T = T::constant(20.0) * c2888;
+                let c2984: T = T::constant(20.0) * c2891;
+                let c2999: T = self.obs[16][1] - reference.track[16][1];
+                let c3000: T = T::constant(20.0) * c2893;
+                let c3005: T = T::constant(20.0) * c2895;
+                let c3012: T = T::constant(20.0) * c2896;
+                let c3021: T = T::constant(20.0) * c2897;
+                let c3032: T = T::constant(20.0) * c2900;
+                let c3045: T = T::constant(20.0) * c2903;
+                let c3060: T = self.jac[17][0];
+                let c3061: T = self.jac[17][1];
+                let c3072: T = T::constant(-0.01666666666666667) * c3060;
+                let c3073: T = c2881 + c3072;
+                let c3074: T = T::constant(0.01666666666666667) * c3060;
+                let c3075: T = c2883 + c3074;
+                let c3076: T = c2884 + c3072;
+                let c3077: T = c2885 + c3074;
+                let c3080: T = self.jac[17][2]
+                    + (c2888 + T::constant(-0.24999999999999997) * c3060);
+                let c3083: T = self.jac[17][3]
+                    + (c2891 + T::constant(0.24999999999999997) * c3060);
+                let c3084: T = T::constant(-0.01666666666666667) * c3061;
+                let c3085: T = c2893 + c3084;
+                let c3086: T = T::constant(0.01666666666666667) * c3061;
+                let c3087: T = c2895 + c3086;
+                let c3088: T = c2896 + c3084;
+                let c3089: T = c2897 + c3086;
+                let c3092: T = self.jac[17][4]
+                    + (c2900 + T::constant(-0.24999999999999997) * c3061);
+                let c3095: T = self.jac[17][5]
+                    + (c2903 + T::constant(0.24999999999999997) * c3061);
+                let c3130: T = self.obs[17][0] - reference.track[17][0];
+                let c3131: T = T::constant(20.0) * c3073;
+                let c3136: T = T::constant(20.0) * c3075;
+                let c3143: T = T::constant(20.0) * c3076;
+                let c3152: T = T::constant(20.0) * c3077;
+                let c3163: T = T::constant(20.0) * c3080;
+                let c3176: T = T::constant(20.0) * c3083;
+                let c3191: T = self.obs[17][1] - reference.track[17][1];
+                let c3192: T = T::constant(20.0) * c3085;
+                let c3197: T = T::constant(20.0) * c3087;
+                let c3204: T = T::constant(20.0) * c3088;
+                let c3213: T = T::constant(20.0) * c3089;
+                let c3224: T = T::constant(20.0) * c3092;
+                let c3237: T = T::constant(20.0) * c3095;
+                let c3252: T = self.jac[18][0];
+                let c3253: T = self.jac[18][1];
+                let c3264: T = T::constant(-0.01666666666666667) * c3252;
+                let c3265: T = c3073 + c3264;
+                let c3266: T = T::constant(0.01666666666666667) * c3252;
+                let c3267: T = c3075 + c3266;
+                let c3268: T = c3076 + c3264;
+                let c3269: T = c3077 + c3266;
+                let c3272: T = self.jac[18][2]
+                    + (c3080 + T::constant(-0.26666666666666666) * c3252);
+                let c3275: T = self.jac[18][3]
+                    + (c3083 + T::constant(0.26666666666666666) * c3252);
+                let c3276: T = T::constant(-0.01666666666666667) * c3253;
+                let c3277: T = c3085 + c3276;
+                let c3278: T = T::constant(0.01666666666666667) * c3253;
+                let c3279: T = c3087 + c3278;
+                let c3280: T = c3088 + c3276;
+                let c3281: T = c3089 + c3278;
+                let c3284: T = self.jac[18][4]
+                    + (c3092 + T::constant(-0.26666666666666666) * c3253);
+                let c3287: T = self.jac[18][5]
+                    + (c3095 + T::constant(0.26666666666666666) * c3253);
+                let c3322: T = self.obs[18][0] - reference.track[18][0];
+                let c3323: T = T::constant(20.0) * c3265;
+                let c3328: T = T::constant(20.0) * c3267;
+                let c3335: T = T::constant(20.0) * c3268;
+                let c3344: T = T::constant(20.0) * c3269;
+                let c3355: T = T::constant(20.0) * c3272;
+                let c3368: T = T::constant(20.0) * c3275;
+                let c3383: T = self.obs[18][1] - reference.track[18][1];
+                let c3384: T = T::constant(20.0) * c3277;
+                let c3389: T = T::constant(20.0) * c3279;
+                let c3396: T = T::constant(20.0) * c3280;
+                let c3405: T = T::constant(20.0) * c3281;
+                let c3416: T = T::constant(20.0) * c3284;
+                let c3429: T = T::constant(20.0) * c3287;
+                let c3444: T = self.jac[19][0];
+                let c3445: T = self.jac[19][1];
+                let c3456: T = T::constant(-0.01666666666666667) * c3444;
+                let c3457: T = c3265 + c3456;
+                let c3458: T = T::constant(0.01666666666666667) * c3444;
+                let c3459: T = c3267 + c3458;
+                let c3460: T = c3268 + c3456;
+                let c3461: T = c3269 + c3458;
+                let c3464: T = self.jac[19][2]
+                    + (c3272 + T::constant(-0.2833333333333333) * c3444);
+                let c3467: T = self.jac[19][3]
+                    + (c3275 + T::constant(0.2833333333333333) * c3444);
+                let c3468: T = T::constant(-0.01666666666666667) * c3445;
+                let c3469: T = c3277 + c3468;
+                let c3470: T = T::constant(0.01666666666666667) * c3445;
+                let c3471: T = c3279 + c3470;
+                let c3472: T = c3280 + c3468;
+                let c3473: T = c3281 + c3470;
+                let c3476: T = self.jac[19][4]
+                    + (c3284 + T::constant(-0.2833333333333333) * c3445);
+                let c3479: T = self.jac[19][5]
+                    + (c3287 + T::constant(0.2833333333333333) * c3445);
+                let c3514: T = self.obs[19][0] - reference.track[19][0];
+                let c3515: T = T::constant(20.0) * c3457;
+                let c3520: T = T::constant(20.0) * c3459;
+                let c3527: T = T::constant(20.0) * c3460;
+                let c3536: T = T::constant(20.0) * c3461;
+                let c3547: T = T::constant(20.0) * c3464;
+                let c3560: T = T::constant(20.0) * c3467;
+                let c3575: T = self.obs[19][1] - reference.track[19][1];
+                let c3576: T = T::constant(20.0) * c3469;
+                let c3581: T = T::constant(20.0) * c3471;
+                let c3588: T = T::constant(20.0) * c3472;
+                let c3597: T = T::constant(20.0) * c3473;
+                let c3608: T = T::constant(20.0) * c3476;
+                let c3621: T = T::constant(20.0) * c3479;
+                let c3637: T = c3457 * T::constant(100.0);
+                let c3642: T = c3459 * T::constant(100.0);
+                let c3649: T = c3460 * T::constant(100.0);
+                let c3658: T = c3461 * T::constant(100.0);
+                let c3669: T = c3464 * T::constant(100.0);
+                let c3682: T = c3467 * T::constant(100.0);
+                let c3697: T = c3469 * T::constant(100.0);
+                let c3702: T = c3471 * T::constant(100.0);
+                let c3709: T = c3472 * T::constant(100.0);
+                let c3718: T = c3473 * T::constant(100.0);
+                let c3729: T = c3476 * T::constant(100.0);
+                let c3742: T = c3479 * T::constant(100.0);
+                let c3757: T = self.obs[19][2] - reference.track[19][2];
+                let c3759: T = T::constant(-0.06666666666666668) * c3757;
+                let c3760: T = c13 + uprev[0] * T::constant(-0.02)
+                    + c0 * T::constant(0.041999999999999996) + c23 + c74 * c76
+                    + c87 * c88 + c142 * c143 + c172 * c173 + c261 * c262 + c315 * c316
+                    + c442 * c443 + c503 * c504 + c634 * c635 + c695 * c696 + c826 * c827
+                    + c887 * c888 + c1018 * c1019 + c1079 * c1080 + c1210 * c1211
+                    + c1271 * c1272 + c1402 * c1403 + c1463 * c1464 + c1594 * c1595
+                    + c1655 * c1656 + c1786 * c1787 + c1847 * c1848 + c1978 * c1979
+                    + c2039 * c2040 + c2170 * c2171 + c2231 * c2232 + c2362 * c2363
+                    + c2423 * c2424 + c2554 * c2555 + c2615 * c2616 + c2746 * c2747
+                    + c2807 * c2808 + c2938 * c2939 + c2999 * c3000 + c3130 * c3131
+                    + c3191 * c3192 + c3322 * c3323 + c3383 * c3384 + c3514 * c3515
+                    + c3575 * c3576 + c3514 * c3637 + c3575 * c3697 + c3759;
+                let c3762: T = T::constant(0.041999999999999996) + c50 * c76 + c52 * c88
+                    + c113 * c143 + c117 * c173 + c218 * c262 + c224 * c316 + c389 * c443
+                    + c399 * c504 + c577 * c635 + c589 * c696 + c769 * c827 + c781 * c888
+                    + c961 * c1019 + c973 * c1080 + c1153 * c1211 + c1165 * c1272
+                    + c1345 * c1403 + c1357 * c1464 + c1537 * c1595 + c1549 * c1656
+                    + c1729 * c1787 + c1741 * c1848 + c1921 * c1979 + c1933 * c2040
+                    + c2113 * c2171 + c2125 * c2232 + c2305 * c2363 + c2317 * c2424
+                    + c2497 * c2555 + c2509 * c2616 + c2689 * c2747 + c2701 * c2808
+                    + c2881 * c2939 + c2893 * c3000 + c3073 * c3131 + c3085 * c3192
+                    + c3265 * c3323 + c3277 * c3384 + c3457 * c3515 + c3469 * c3576
+                    + c3457 * c3637 + c3469 * c3697 + T::constant(0.0011111111111111115);
+                let c3763: T = T::constant(0.06666666666666668) * c3757;
+                let c3764: T = c17 + uprev[1] * T::constant(-0.02)
+                    + c1 * T::constant(0.041999999999999996) + c27 + c74 * c81
+                    + c87 * c93 + c142 * c148 + c172 * c178 + c261 * c267 + c315 * c321
+                    + c442 * c448 + c503 * c509 + c634 * c640 + c695 * c701 + c826 * c832
+                    + c887 * c893 + c1018 * c1024 + c1079 * c1085 + c1210 * c1216
+                    + c1271 * c1277 + c1402 * c1408 + c1463 * c1469 + c1594 * c1600
+                    + c1655 * c1661 + c1786 * c1792 + c1847 * c1853 + c1978 * c1984
+                    + c2039 * c2045 + c2170 * c2176 + c2231 * c2237 + c2362 * c2368
+                    + c2423 * c2429 + c2554 * c2560 + c2615 * c2621 + c2746 * c2752
+                    + c2807 * c2813 + c2938 * c2944 + c2999 * c3005 + c3130 * c3136
+                    + c3191 * c3197 + c3322 * c3328 + c3383 * c3389 + c3514 * c3520
+                    + c3575 * c3581 + c3514 * c3642 + c3575 * c3702 + c3763;
+                let c3766: T = c50 * c81 + c52 * c93 + c113 * c148 + c117 * c178
+                    + c218 * c267 + c224 * c321 + c389 * c448 + c399 * c509 + c577 * c640
+                    + c589 * c701 + c769 * c832 + c781 * c893 + c961 * c1024
+                    + c973 * c1085 + c1153 * c1216 + c1165 * c1277 + c1345 * c1408
+                    + c1357 * c1469 + c1537 * c1600 + c1549 * c1661 + c1729 * c1792
+                    + c1741 * c1853 + c1921 * c1984 + c1933 * c2045 + c2113 * c2176
+                    + c2125 * c2237 + c2305 * c2368 + c2317 * c2429 + c2497 * c2560
+                    + c2509 * c2621 + c2689 * c2752 + c2701 * c2813 + c2881 * c2944
+                    + c2893 * c3005 + c3073 * c3136 + c3085 * c3197 + c3265 * c3328
+                    + c3277 * c3389 + c3457 * c3520 + c3469 * c3581 + c3457 * c3642
+                    + c3469 * c3702 + T::constant(-0.0011111111111111115);
+                let c3767: T = T::constant(0.041999999999999996) + c51 * c81 + c53 * c93
+                    + c115 * c148 + c119 * c178 + c220 * c267 + c226 * c321 + c391 * c448
+                    + c401 * c509 + c579 * c640 + c591 * c701 + c771 * c832 + c783 * c893
+                    + c963 * c1024 + c975 * c1085 + c1155 * c1216 + c1167 * c1277
+                    + c1347 * c1408 + c1359 * c1469 + c1539 * c1600 + c1551 * c1661
+                    + c1731 * c1792 + c1743 * c1853 + c1923 * c1984 + c1935 * c2045
+                    + c2115 * c2176 + c2127 * c2237 + c2307 * c2368 + c2319 * c2429
+                    + c2499 * c2560 + c2511 * c2621 + c2691 * c2752 + c2703 * c2813
+                    + c2883 * c2944 + c2895 * c3005 + c3075 * c3136 + c3087 * c3197
+                    + c3267 * c3328 + c3279 * c3389 + c3459 * c3520 + c3471 * c3581
+                    + c3459 * c3642 + c3471 * c3702 + T::constant(0.0011111111111111115);
+                let c3768: T = c13 + c0 * T::constant(-0.02)
+                    + c2 * T::constant(0.041999999999999996) + c4 * T::constant(-0.02)
+                    + c142 * c155 + c172 * c185 + c261 * c274 + c315 * c328 + c442 * c455
+                    + c503 * c516 + c634 * c647 + c695 * c708 + c826 * c839 + c887 * c900
+                    + c1018 * c1031 + c1079 * c1092 + c1210 * c1223 + c1271 * c1284
+                    + c1402 * c1415 + c1463 * c1476 + c1594 * c1607 + c1655 * c1668
+                    + c1786 * c1799 + c1847 * c1860 + c1978 * c1991 + c2039 * c2052
+                    + c2170 * c2183 + c2231 * c2244 + c2362 * c2375 + c2423 * c2436
+                    + c2554 * c2567 + c2615 * c2628 + c2746 * c2759 + c2807 * c2820
+                    + c2938 * c2951 + c2999 * c3012 + c3130 * c3143 + c3191 * c3204
+                    + c3322 * c3335 + c3383 * c3396 + c3514 * c3527 + c3575 * c3588
+                    + c3514 * c3649 + c3575 * c3709 + c3759;
+                let c3769: T = T::constant(-0.02) + c113 * c155 + c117 * c185
+                    + c218 * c274 + c224 * c328 + c389 * c455 + c399 * c516 + c577 * c647
+                    + c589 * c708 + c769 * c839 + c781 * c900 + c961 * c1031
+                    + c973 * c1092 + c1153 * c1223 + c1165 * c1284 + c1345 * c1415
+                    + c1357 * c1476 + c1537 * c1607 + c1549 * c1668 + c1729 * c1799
+                    + c1741 * c1860 + c1921 * c1991 + c1933 * c2052 + c2113 * c2183
+                    + c2125 * c2244 + c2305 * c2375 + c2317 * c2436 + c2497 * c2567
+                    + c2509 * c2628 + c2689 * c2759 + c2701 * c2820 + c2881 * c2951
+                    + c2893 * c3012 + c3073 * c3143 + c3085 * c3204 + c3265 * c3335
+                    + c3277 * c3396 + c3457 * c3527 + c3469 * c3588 + c3457 * c3649
+                    + c3469 * c3709 + T::constant(0.0011111111111111115);
+                let c3770: T = c115 * c155 + c119 * c185 + c220 * c274 + c226 * c328
+                    + c391 * c455 + c401 * c516 + c579 * c647 + c591 * c708 + c771 * c839
+                    + c783 * c900 + c963 * c1031 + c975 * c1092 + c1155 * c1223
+                    + c1167 * c1284 + c1347 * c1415 + c1359 * c1476 + c1539 * c1607
+                    + c1551 * c1668 + c1731 * c1799 + c1743 * c1860 + c1923 * c1991
+                    + c1935 * c2052 + c2115 * c2183 + c2127 * c2244 + c2307 * c2375
+                    + c2319 * c2436 + c2499 * c2567 + c2511 * c2628 + c2691 * c2759
+                    + c2703 * c2820 + c2883 * c2951 + c2895 * c3012 + c3075 * c3143
+                    + c3087 * c3204 + c3267 * c3335 + c3279 * c3396 + c3459 * c3527
+                    + c3471 * c3588 + c3459 * c3649 + c3471 * c3709
+                    + T::constant(-0.0011111111111111115);
+                let c3771: T = T::constant(0.041999999999999996) + c102 * c155
+                    + c104 * c185 + c221 * c274 + c227 * c328 + c392 * c455 + c402 * c516
+                    + c580 * c647 + c592 * c708 + c772 * c839 + c784 * c900
+                    + c964 * c1031 + c976 * c1092 + c1156 * c1223 + c1168 * c1284
+                    + c1348 * c1415 + c1360 * c1476 + c1540 * c1607 + c1552 * c1668
+                    + c1732 * c1799 + c1744 * c1860 + c1924 * c1991 + c1936 * c2052
+                    + c2116 * c2183 + c2128 * c2244 + c2308 * c2375 + c2320 * c2436
+                    + c2500 * c2567 + c2512 * c2628 + c2692 * c2759 + c2704 * c2820
+                    + c2884 * c2951 + c2896 * c3012 + c3076 * c3143 + c3088 * c3204
+                    + c3268 * c3335 + c3280 * c3396 + c3460 * c3527 + c3472 * c3588
+                    + c3460 * c3649 + c3472 * c3709 + T::constant(0.0011111111111111115);
+                let c3772: T = c17 + c1 * T::constant(-0.02)
+                    + c3 * T::constant(0.041999999999999996) + c5 * T::constant(-0.02)
+                    + c142 * c163 + c172 * c194 + c261 * c283 + c315 * c337 + c442 * c464
+                    + c503 * c525 + c634 * c656 + c695 * c717 + c826 * c848 + c887 * c909
+                    + c1018 * c1040 + c1079 * c1101 + c1210 * c1232 + c1271 * c1293
+                    + c1402 * c1424 + c1463 * c1485 + c1594 * c1616 + c1655 * c1677
+                    + c1786 * c1808 + c1847 * c1869 + c1978 * c2000 + c2039 * c2061
+                    + c2170 * c2192 + c2231 * c2253 + c2362 * c2384 + c2423 * c2445
+                    + c2554 * c2576 + c2615 * c2637 + c2746 * c2768 + c2807 * c2829
+                    + c2938 * c2960 + c2999 * c3021 + c3130 * c3152 + c3191 * c3213
+                    + c3322 * c3344 + c3383 * c3405 + c3514 * c3536 + c3575 * c3597
+                    + c3514 * c3658 + c3575 * c3718 + c3763;
+                let c3773: T = c113 * c163 + c117 * c194 + c218 * c283 + c224 * c337
+                    + c389 * c464 + c399 * c525 + c577 * c656 + c589 * c717 + c769 * c848
+                    + c781 * c909 + c961 * c1040 + c973 * c1101 + c1153 * c1232
+                    + c1165 * c1293 + c1345 * c1424 + c1357 * c1485 + c1537 * c1616
+                    + c1549 * c1677 + c1729 * c1808 + c1741 * c1869 + c1921 * c2000
+                    + c1933 * c2061 + c2113 * c2192 + c2125 * c2253 + c2305 * c2384
+                    + c2317 * c2445 + c2497 * c2576 + c2509 * c2637 + c2689 * c2768
+                    + c2701 * c2829 + c2881 * c2960 + c2893 * c3021 + c3073 * c3152
+                    + c3085 * c3213 + c3265 * c3344 + c3277 * c3405 + c3457 * c3536
+                    + c3469 * c3597 + c3457 * c3658 + c3469 * c3718
+                    + T::constant(-0.0011111111111111115);
+                let c3774: T = T::constant(-0.02) + c115 * c163 + c119 * c194
+                    + c220 * c283 + c226 * c337 + c391 * c464 + c401 * c525 + c579 * c656
+                    + c591 * c717 + c771 * c848 + c783 * c909 + c963 * c1040
+                    + c975 * c1101 + c1155 * c1232 + c1167 * c1293 + c1347 * c1424
+                    + c1359 * c1485 + c1539 * c1616 + c1551 * c1677 + c1731 * c1808
+                    + c1743 * c1869 + c1923 * c2000 + c1935 * c2061 + c2115 * c2192
+                    + c2127 * c2253 + c2307 * c2384 + c2319 * c2445 + c2499 * c2576
+                    + c2511 * c2637 + c2691 * c2768 + c2703 * c2829 + c2883 * c2960
+                    + c2895 * c3021 + c3075 * c3152 + c3087 * c3213 + c3267 * c3344
+                    + c3279 * c3405 + c3459 * c3536 + c3471 * c3597 + c3459 * c3658
+                    + c3471 * c3718 + T::constant(0.0011111111111111115);
+                let c3775: T = c102 * c163 + c104 * c194 + c221 * c283 + c227 * c337
+                    + c392 * c464 + c402 * c525 + c580 * c656 + c592 * c717 + c772 * c848
+                    + c784 * c909 + c964 * c1040 + c976 * c1101 + c1156 * c1232
+                    + c1168 * c1293 + c1348 * c1424 + c1360 * c1485 + c1540 * c1616
+                    + c1552 * c1677 + c1732 * c1808 + c1744 * c1869 + c1924 * c2000
+                    + c1936 * c2061 + c2116 * c2192 + c2128 * c2253 + c2308 * c2384
+                    + c2320 * c2445 + c2500 * c2576 + c2512 * c2637 + c2692 * c2768
+                    + c2704 * c2829 + c2884 * c2960 + c2896 * c3021 + c3076 * c3152
+                    + c3088 * c3213 + c3268 * c3344 + c3280 * c3405 + c3460 * c3536
+                    + c3472 * c3597 + c3460 * c3658 + c3472 * c3718
+                    + T::constant(-0.0011111111111111115);
+                let c3776: T = T::constant(0.041999999999999996) + c103 * c163
+                    + c105 * c194 + c222 * c283 + c228 * c337 + c393 * c464 + c403 * c525
+                    + c581 * c656 + c593 * c717 + c773 * c848 + c785 * c909
+                    + c965 * c1040 + c977 * c1101 + c1157 * c1232 + c1169 * c1293
+                    + c1349 * c1424 + c1361 * c1485 + c1541 * c1616 + c1553 * c1677
+                    + c1733 * c1808 + c1745 * c1869 + c1925 * c2000 + c1937 * c2061
+                    + c2117 * c2192 + c2129 * c2253 + c2309 * c2384 + c2321 * c2445
+                    + c2501 * c2576 + c2513 * c2637 + c2693 * c2768 + c2705 * c2829
+                    + c2885 * c2960 + c2897 * c3021 + c3077 * c3152 + c3089 * c3213
+                    + c3269 * c3344 + c3281 * c3405 + c3461 * c3536 + c3473 * c3597
+                    + c3461 * c3658 + c3473 * c3718 + T::constant(0.0011111111111111115);
+                let c3779: T = c13 + c23 + c4 * T::constant(0.022) + c261 * c294
+                    + c315 * c348 + c442 * c475 + c503 * c536 + c634 * c667 + c695 * c728
+                    + c826 * c859 + c887 * c920 + c1018 * c1051 + c1079 * c1112
+                    + c1210 * c1243 + c1271 * c1304 + c1402 * c1435 + c1463 * c1496
+                    + c1594 * c1627 + c1655 * c1688 + c1786 * c1819 + c1847 * c1880
+                    + c1978 * c2011 + c2039 * c2072 + c2170 * c2203 + c2231 * c2264
+                    + c2362 * c2395 + c2423 * c2456 + c2554 * c2587 + c2615 * c2648
+                    + c2746 * c2779 + c2807 * c2840 + c2938 * c2971 + c2999 * c3032
+                    + c3130 * c3163 + c3191 * c3224 + c3322 * c3355 + c3383 * c3416
+                    + c3514 * c3547 + c3575 * c3608 + c3514 * c3669 + c3575 * c3729
+                    + c3757 * T::constant(-1.2);
+                let c3781: T = c218 * c294 + c224 * c348 + c389 * c475 + c399 * c536
+                    + c577 * c667 + c589 * c728 + c769 * c859 + c781 * c920
+                    + c961 * c1051 + c973 * c1112 + c1153 * c1243 + c1165 * c1304
+                    + c1345 * c1435 + c1357 * c1496 + c1537 * c1627 + c1549 * c1688
+                    + c1729 * c1819 + c1741 * c1880 + c1921 * c2011 + c1933 * c2072
+                    + c2113 * c2203 + c2125 * c2264 + c2305 * c2395 + c2317 * c2456
+                    + c2497 * c2587 + c2509 * c2648 + c2689 * c2779 + c2701 * c2840
+                    + c2881 * c2971 + c2893 * c3032 + c3073 * c3163 + c3085 * c3224
+                    + c3265 * c3355 + c3277 * c3416 + c3457 * c3547 + c3469 * c3608
+                    + c3457 * c3669 + c3469 * c3729 + T::constant(0.020000000000000004);
+                let c3783: T = c220 * c294 + c226 * c348 + c391 * c475 + c401 * c536
+                    + c579 * c667 + c591 * c728 + c771 * c859 + c783 * c920
+                    + c963 * c1051 + c975 * c1112 + c1155 * c1243 + c1167 * c1304
+                    + c1347 * c1435 + c1359 * c1496 + c1539 * c1627 + c1551 * c1688
+                    + c1731 * c1819 + c1743 * c1880 + c1923 * c2011 + c1935 * c2072
+                    + c2115 * c2203 + c2127 * c2264 + c2307 * c2395 + c2319 * c2456
+                    + c2499 * c2587 + c2511 * c2648 + c2691 * c2779 + c2703 * c2840
+                    + c2883 * c2971 + c2895 * c3032 + c3075 * c3163 + c3087 * c3224
+                    + c3267 * c3355 + c3279 * c3416 + c3459 * c3547 + c3471 * c3608
+                    + c3459 * c3669 + c3471 * c3729 + T::constant(-0.020000000000000004);
+                let c3784: T = T::constant(-0.02) + c221 * c294 + c227 * c348
+                    + c392 * c475 + c402 * c536 + c580 * c667 + c592 * c728 + c772 * c859
+                    + c784 * c920 + c964 * c1051 + c976 * c1112 + c1156 * c1243
+                    + c1168 * c1304 + c1348 * c1435 + c1360 * c1496 + c1540 * c1627
+                    + c1552 * c1688 + c1732 * c1819 + c1744 * c1880 + c1924 * c2011
+                    + c1936 * c2072 + c2116 * c2203 + c2128 * c2264 + c2308 * c2395
+                    + c2320 * c2456 + c2500 * c2587 + c2512 * c2648 + c2692 * c2779
+                    + c2704 * c2840 + c2884 * c2971 + c2896 * c3032 + c3076 * c3163
+                    + c3088 * c3224 + c3268 * c3355 + c3280 * c3416 + c3460 * c3547
+                    + c3472 * c3608 + c3460 * c3669 + c3472 * c3729
+                    + T::constant(0.020000000000000004);
+                let c3785: T = c222 * c294 + c228 * c348 + c393 * c475 + c403 * c536
+                    + c581 * c667 + c593 * c728 + c773 * c859 + c785 * c920
+                    + c965 * c1051 + c977 * c1112 + c1157 * c1243 + c1169 * c1304
+                    + c1349 * c1435 + c1361 * c1496 + c1541 * c1627 + c1553 * c1688
+                    + c1733 * c1819 + c1745 * c1880 + c1925 * c2011 + c1937 * c2072
+                    + c2117 * c2203 + c2129 * c2264 + c2309 * c2395 + c2321 * c2456
+                    + c2501 * c2587 + c2513 * c2648 + c2693 * c2779 + c2705 * c2840
+                    + c2885 * c2971 + c2897 * c3032 + c3077 * c3163 + c3089 * c3224
+                    + c3269 * c3355 + c3281 * c3416 + c3461 * c3547 + c3473 * c3608
+                    + c3461 * c3669 + c3473 * c3729 + T::constant(-0.020000000000000004);
+                let c3787: T = T::constant(0.022) + c207 * c294 + c209 * c348
+                    + c395 * c475 + c405 * c536 + c584 * c667 + c596 * c728 + c776 * c859
+                    + c788 * c920 + c968 * c1051 + c980 * c1112 + c1160 * c1243
+                    + c1172 * c1304 + c1352 * c1435 + c1364 * c1496 + c1544 * c1627
+                    + c1556 * c1688 + c1736 * c1819 + c1748 * c1880 + c1928 * c2011
+                    + c1940 * c2072 + c2120 * c2203 + c2132 * c2264 + c2312 * c2395
+                    + c2324 * c2456 + c2504 * c2587 + c2516 * c2648 + c2696 * c2779
+                    + c2708 * c2840 + c2888 * c2971 + c2900 * c3032 + c3080 * c3163
+                    + c3092 * c3224 + c3272 * c3355 + c3284 * c3416 + c3464 * c3547
+                    + c3476 * c3608 + c3464 * c3669 + c3476 * c3729 + T::constant(0.36);
+                let c3790: T = c17 + c27 + c5 * T::constant(0.022) + c261 * c304
+                    + c315 * c361 + c442 * c488 + c503 * c549 + c634 * c680 + c695 * c741
+                    + c826 * c872 + c887 * c933 + c1018 * c1064 + c1079 * c1125
+                    + c1210 * c1256 + c1271 * c1317 + c1402 * c1448 + c1463 * c1509
+                    + c1594 * c1640 + c1655 * c1701 + c1786 * c1832 + c1847 * c1893
+                    + c1978 * c2024 + c2039 * c2085 + c2170 * c2216 + c2231 * c2277
+                    + c2362 * c2408 + c2423 * c2469 + c2554 * c2600 + c2615 * c2661
+                    + c2746 * c2792 + c2807 * c2853 + c2938 * c2984 + c2999 * c3045
+                    + c3130 * c3176 + c3191 * c3237 + c3322 * c3368 + c3383 * c3429
+                    + c3514 * c3560 + c3575 * c3621 + c3514 * c3682 + c3575 * c3742
+                    + c3757 * T::constant(1.2);
+                let c3791: T = c218 * c304 + c224 * c361 + c389 * c488 + c399 * c549
+                    + c577 * c680 + c589 * c741 + c769 * c872 + c781 * c933
+                    + c961 * c1064 + c973 * c1125 + c1153 * c1256 + c1165 * c1317
+                    + c1345 * c1448 + c1357 * c1509 + c1537 * c1640 + c1549 * c1701
+                    + c1729 * c1832 + c1741 * c1893 + c1921 * c2024 + c1933 * c2085
+                    + c2113 * c2216 + c2125 * c2277 + c2305 * c2408 + c2317 * c2469
+                    + c2497 * c2600 + c2509 * c2661 + c2689 * c2792 + c2701 * c2853
+                    + c2881 * c2984 + c2893 * c3045 + c3073 * c3176 + c3085 * c3237
+                    + c3265 * c3368 + c3277 * c3429 + c3457 * c3560 + c3469 * c3621
+                    + c3457 * c3682 + c3469 * c3742 + T::constant(-0.020000000000000004);
+                let c3792: T = c220 * c304 + c226 * c361 + c391 * c488 + c401 * c549
+                    + c579 * c680 + c591 * c741 + c771 * c872 + c783 * c933
+                    + c963 * c1064 + c975 * c1125 + c1155 * c1256 + c1167 * c1317
+                    + c1347 * c1448 + c1359 * c1509 + c1539 * c1640 + c1551 * c1701
+                    + c1731 * c1832 + c1743 * c1893 + c1923 * c2024 + c1935 * c2085
+                    + c2115 * c2216 + c2127 * c2277 + c2307 * c2408 + c2319 * c2469
+                    + c2499 * c2600 + c2511 * c2661 + c2691 * c2792 + c2703 * c2853
+                    + c2883 * c2984 + c2895 * c3045 + c3075 * c3176 + c3087 * c3237
+                    + c3267 * c3368 + c3279 * c3429 + c3459 * c3560 + c3471 * c3621
+                    + c3459 * c3682 + c3471 * c3742 + T::constant(0.020000000000000004);
+                let c3793: T = c221 * c304 + c227 * c361 + c392 * c488 + c402 * c549
+                    + c580 * c680 + c592 * c741 + c772 * c872 + c784 * c933
+                    + c964 * c1064 + c976 * c1125 + c1156 * c1256 + c1168 * c1317
+                    + c1348 * c1448 + c1360 * c1509 + c1540 * c1640 + c1552 * c1701
+                    + c1732 * c1832 + c1744 * c1893 + c1924 * c2024 + c1936 * c2085
+                    + c2116 * c2216 + c2128 * c2277 + c2308 * c2408 + c2320 * c2469
+                    + c2500 * c2600 + c2512 * c2661 + c2692 * c2792 + c2704 * c2853
+                    + c2884 * c2984 + c2896 * c3045 + c3076 * c3176 + c3088 * c3237
+                    + c3268 * c3368 + c3280 * c3429 + c3460 * c3560 + c3472 * c3621
+                    + c3460 * c3682 + c3472 * c3742 + T::constant(-0.020000000000000004);
+                let c3794: T = T::constant(-0.02) + c222 * c304 + c228 * c361
+                    + c393 * c488 + c403 * c549 + c581 * c680 + c593 * c741 + c773 * c872
+                    + c785 * c933 + c965 * c1064 + c977 * c1125 + c1157 * c1256
+                    + c1169 * c1317 + c1349 * c1448 + c1361 * c1509 + c1541 * c1640
+                    + c1553 * c1701 + c1733 * c1832 + c1745 * c1893 + c1925 * c2024
+                    + c1937 * c2085 + c2117 * c2216 + c2129 * c2277 + c2309 * c2408
+                    + c2321 * c2469 + c2501 * c2600 + c2513 * c2661 + c2693 * c2792
+                    + c2705 * c2853 + c2885 * c2984 + c2897 * c3045 + c3077 * c3176
+                    + c3089 * c3237 + c3269 * c3368 + c3281 * c3429 + c3461 * c3560
+                    + c3473 * c3621 + c3461 * c3682 + c3473 * c3742
+                    + T::constant(0.020000000000000004);
+                let c3796: T = c207 * c304 + c209 * c361 + c395 * c488 + c405 * c549
+                    + c584 * c680 + c596 * c741 + c776 * c872 + c788 * c933
+                    + c968 * c1064 + c980 * c1125 + c1160 * c1256 + c1172 * c1317
+                    + c1352 * c1448 + c1364 * c1509 + c1544 * c1640 + c1556 * c1701
+                    + c1736 * c1832 + c1748 * c1893 + c1928 * c2024 + c1940 * c2085
+                    + c2120 * c2216 + c2132 * c2277 + c2312 * c2408 + c2324 * c2469
+                    + c2504 * c2600 + c2516 * c2661 + c2696 * c2792 + c2708 * c2853
+                    + c2888 * c2984 + c2900 * c3045 + c3080 * c3176 + c3092 * c3237
+                    + c3272 * c3368 + c3284 * c3429 + c3464 * c3560 + c3476 * c3621
+                    + c3464 * c3682 + c3476 * c3742 + T::constant(-0.36);
+                let c3797: T = T::constant(0.022) + c208 * c304 + c210 * c361
+                    + c397 * c488 + c407 * c549 + c587 * c680 + c599 * c741 + c779 * c872
+                    + c791 * c933 + c971 * c1064 + c983 * c1125 + c1163 * c1256
+                    + c1175 * c1317 + c1355 * c1448 + c1367 * c1509 + c1547 * c1640
+                    + c1559 * c1701 + c1739 * c1832 + c1751 * c1893 + c1931 * c2024
+                    + c1943 * c2085 + c2123 * c2216 + c2135 * c2277 + c2315 * c2408
+                    + c2327 * c2469 + c2507 * c2600 + c2519 * c2661 + c2699 * c2792
+                    + c2711 * c2853 + c2891 * c2984 + c2903 * c3045 + c3083 * c3176
+                    + c3095 * c3237 + c3275 * c3368 + c3287 * c3429 + c3467 * c3560
+                    + c3479 * c3621 + c3467 * c3682 + c3479 * c3742 + T::constant(0.36);
+                qp.h[0][0] = c3762;
+                qp.h[1][0] = c3766;
+                qp.h[0][1] = c3766;
+                qp.h[1][1] = c3767;
+                qp.h[2][0] = c3769;
+                qp.h[0][2] = c3769;
+                qp.h[2][1] = c3770;
+                qp.h[1][2] = c3770;
+                qp.h[2][2] = c3771;
+                qp.h[3][0] = c3773;
+                qp.h[0][3] = c3773;
+                qp.h[3][1] = c3774;
+                qp.h[1][3] = c3774;
+                qp.h[3][2] = c3775;
+                qp.h[2][3] = c3775;
+                qp.h[3][3] = c3776;
+                qp.h[4][0] = c3781;
+                qp.h[0][4] = c3781;
+                qp.h[4][1] = c3783;
+                qp.h[1][4] = c3783;
+                qp.h[4][2] = c3784;
+                qp.h[2][4] = c3784;
+                qp.h[4][3] = c3785;
+                qp.h[3][4] = c3785;
+                qp.h[4][4] = c3787;
+                qp.h[5][0] = c3791;
+                qp.h[0][5] = c3791;
+                qp.h[5][1] = c3792;
+                qp.h[1][5] = c3792;
+                qp.h[5][2] = c3793;
+                qp.h[2][5] = c3793;
+                qp.h[5][3] = c3794;
+                qp.h[3][5] = c3794;
+                qp.h[5][4] = c3796;
+                qp.h[4][5] = c3796;
+                qp.h[5][5] = c3797;
+                qp.g[0] = c3760;
+                qp.g[1] = c3764;
+                qp.g[2] = c3768;
+                qp.g[3] = c3772;
+                qp.g[4] = c3779;
+                qp.g[5] = c3790;
             }
         }
-        qp.lb[0usize] = ::mpc_runtime::Real::max(
-            qp.lb[0usize],
-            uprev[0usize] + T::constant(-4.0),
-        );
-        for j in 1..3usize {
-            qp.lba[0usize + (j - 1) * 2usize + 0usize] = T::constant(-4.0);
-        }
-        qp.ub[0usize] = ::mpc_runtime::Real::min(
-            qp.ub[0usize],
-            uprev[0usize] + T::constant(4.0),
-        );
-        for j in 1..3usize {
-            qp.uba[0usize + (j - 1) * 2usize + 0usize] = T::constant(4.0);
-        }
-        qp.lb[1usize] = ::mpc_runtime::Real::max(
-            qp.lb[1usize],
-            uprev[1usize] + T::constant(-4.0),
-        );
-        for j in 1..3usize {
-            qp.lba[0usize + (j - 1) * 2usize + 1usize] = T::constant(-4.0);
-        }
-        qp.ub[1usize] = ::mpc_runtime::Real::min(
-            qp.ub[1usize],
-            uprev[1usize] + T::constant(4.0),
-        );
-        for j in 1..3usize {
-            qp.uba[0usize + (j - 1) * 2usize + 1usize] = T::constant(4.0);
-        }
-    }
-    fn increment_limits(params: &DiffDriveParams<T>) -> [(T, T); 2usize] {
-        let p = params.scalars();
-        let (lo, hi): ([T; 2usize], [T; 2usize]) = (
-            [T::constant(-4.0), T::constant(-4.0)],
-            [T::constant(4.0), T::constant(4.0)],
-        );
-        ::core::array::from_fn(|i| (lo[i], hi[i]))
-    }
-    fn value_and_gradient(
-        &mut self,
-        moves: &[[T; 2usize]; 3usize],
-        state: &DiffDriveState<T>,
-        reference: &DiffDriveReference<T>,
-        params: &DiffDriveParams<T>,
-    ) -> Result<(T, [[T; 2usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
-        };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..20usize {
-            let (next, jac) = DiffDrive::linearize(
-                &self.xbar[k],
-                &moves[k.min(2usize)],
-                &p,
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 4usize>,
+            reference: &DiffDriveReference<T>,
+            params: &DiffDriveParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 2usize] = [T::constant(-10.0), T::constant(-10.0)];
+            let hi: [T; 2usize] = [T::constant(10.0), T::constant(10.0)];
+            for j in 0..3usize {
+                for i in 0..2usize {
+                    qp.lb[j * 2usize + i] = lo[i];
+                    qp.ub[j * 2usize + i] = hi[i];
+                }
+            }
+            qp.lb[0usize] = ::mpc_runtime::Real::max(
+                qp.lb[0usize],
+                uprev[0usize] + T::constant(-4.0),
             );
-            self.jac[k] = jac;
-            let (obs, obs_jac) = DiffDrive::observe(&next, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(10.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(10.0) * e * e;
-            if k == 19usize {
-                let e = obs[0usize] - reference.track[k][0usize];
-                cost += T::constant(50.0) * e * e;
-                let e = obs[1usize] - reference.track[k][1usize];
-                cost += T::constant(50.0) * e * e;
-                let e = obs[2usize] - reference.track[k][2usize];
-                cost += T::constant(2.0) * e * e;
+            for j in 1..3usize {
+                qp.lba[0usize + (j - 1) * 2usize + 0usize] = T::constant(-4.0);
             }
-            finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
-                & finite(&obs_jac);
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            self.xbar[k + 1] = next;
+            qp.ub[0usize] = ::mpc_runtime::Real::min(
+                qp.ub[0usize],
+                uprev[0usize] + T::constant(4.0),
+            );
+            for j in 1..3usize {
+                qp.uba[0usize + (j - 1) * 2usize + 0usize] = T::constant(4.0);
+            }
+            qp.lb[1usize] = ::mpc_runtime::Real::max(
+                qp.lb[1usize],
+                uprev[1usize] + T::constant(-4.0),
+            );
+            for j in 1..3usize {
+                qp.lba[0usize + (j - 1) * 2usize + 1usize] = T::constant(-4.0);
+            }
+            qp.ub[1usize] = ::mpc_runtime::Real::min(
+                qp.ub[1usize],
+                uprev[1usize] + T::constant(4.0),
+            );
+            for j in 1..3usize {
+                qp.uba[0usize + (j - 1) * 2usize + 1usize] = T::constant(4.0);
+            }
         }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+        fn increment_limits(params: &DiffDriveParams<T>) -> [(T, T); 2usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 2usize], [T; 2usize]) = (
+                [T::constant(-4.0), T::constant(-4.0)],
+                [T::constant(4.0), T::constant(4.0)],
+            );
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
         }
-        let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
-        let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
-        for k in (0..20usize).rev() {
-            let obs = &self.obs[k];
-            let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
-            dy[0usize] += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
-            dy[1usize] += T::constant(20.0) * (obs[1usize] - reference.track[k][1usize]);
-            if k == 19usize {
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 2usize]; 3usize],
+            state: &DiffDriveState<T>,
+            reference: &DiffDriveReference<T>,
+            params: &DiffDriveParams<T>,
+        ) -> Result<(T, [[T; 2usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..20usize {
+                let (next, jac) = DiffDrive::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(2usize)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = DiffDrive::observe(&next, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                if k == 19usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(50.0) * e * e;
+                    let e = obs[1usize] - reference.track[k][1usize];
+                    cost += T::constant(50.0) * e * e;
+                    let e = obs[2usize] - reference.track[k][2usize];
+                    cost += T::constant(2.0) * e * e;
+                }
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            for k in (0..20usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
                 dy[0usize]
-                    += T::constant(100.0) * (obs[0usize] - reference.track[k][0usize]);
+                    += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
                 dy[1usize]
-                    += T::constant(100.0) * (obs[1usize] - reference.track[k][1usize]);
-                dy[2usize]
-                    += T::constant(4.0) * (obs[2usize] - reference.track[k][2usize]);
+                    += T::constant(20.0) * (obs[1usize] - reference.track[k][1usize]);
+                if k == 19usize {
+                    dy[0usize]
+                        += T::constant(100.0)
+                            * (obs[0usize] - reference.track[k][0usize]);
+                    dy[1usize]
+                        += T::constant(100.0)
+                            * (obs[1usize] - reference.track[k][1usize]);
+                    dy[2usize]
+                        += T::constant(4.0) * (obs[2usize] - reference.track[k][2usize]);
+                }
+                let c: [[T; 3usize]; 3usize] = [
+                    [T::constant(1.0), T::constant(0.0), T::constant(0.0)],
+                    [T::constant(0.0), T::constant(1.0), T::constant(0.0)],
+                    [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
+                ];
+                for o in 0..3usize {
+                    for i in 0..3usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                let b: [[T; 2usize]; 3usize] = [
+                    [self.jac[k][2usize], self.jac[k][3usize]],
+                    [self.jac[k][4usize], self.jac[k][5usize]],
+                    [T::constant(-0.01666666666666667), T::constant(0.01666666666666667)],
+                ];
+                let m = k.min(2usize);
+                for i in 0..2usize {
+                    for r in 0..3usize {
+                        grad[m * 2usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 3usize]; 3usize] = [
+                    [T::constant(1.0), T::constant(0.0), self.jac[k][0usize]],
+                    [T::constant(0.0), T::constant(1.0), self.jac[k][1usize]],
+                    [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..3usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
             }
-            let c: [[T; 3usize]; 3usize] = [
-                [T::constant(1.0), T::constant(0.0), T::constant(0.0)],
-                [T::constant(0.0), T::constant(1.0), T::constant(0.0)],
-                [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
-            ];
-            for o in 0..3usize {
-                for i in 0..3usize {
-                    lambda[i] += dy[o] * c[o][i];
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 2usize + 0usize]
+                    += T::constant(0.002) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.02) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.02) * (moves[j][0usize] - previous);
                 }
             }
-            let b: [[T; 2usize]; 3usize] = [
-                [self.jac[k][2usize], self.jac[k][3usize]],
-                [self.jac[k][4usize], self.jac[k][5usize]],
-                [T::constant(-0.01666666666666667), T::constant(0.01666666666666667)],
-            ];
-            let m = k.min(2usize);
-            for i in 0..2usize {
-                for r in 0..3usize {
-                    grad[m * 2usize + i] += b[r][i] * lambda[r];
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 2usize + 1usize]
+                    += T::constant(0.002) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.02) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.02) * (moves[j][1usize] - previous);
                 }
             }
-            let a: [[T; 3usize]; 3usize] = [
-                [T::constant(1.0), T::constant(0.0), self.jac[k][0usize]],
-                [T::constant(0.0), T::constant(1.0), self.jac[k][1usize]],
-                [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
-            ];
-            lambda = ::core::array::from_fn(|i| {
-                let mut s = <T as ::mpc_runtime::Real>::ZERO;
-                for r in 0..3usize {
-                    s += a[r][i] * lambda[r];
-                }
-                s
-            });
-        }
-        for j in 0..3usize {
-            let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            grad[j * 2usize + 0usize]
-                += T::constant(0.002) * (moves[j][0usize] - uref[0usize])
-                    + T::constant(0.02) * (moves[j][0usize] - previous);
-            if j > 0 {
-                grad[(j - 1) * 2usize + 0usize]
-                    -= T::constant(0.02) * (moves[j][0usize] - previous);
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.001) * e * e + T::constant(0.01) * d * d;
             }
-        }
-        for j in 0..3usize {
-            let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            grad[j * 2usize + 1usize]
-                += T::constant(0.002) * (moves[j][1usize] - uref[1usize])
-                    + T::constant(0.02) * (moves[j][1usize] - previous);
-            if j > 0 {
-                grad[(j - 1) * 2usize + 1usize]
-                    -= T::constant(0.02) * (moves[j][1usize] - previous);
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.001) * e * e + T::constant(0.01) * d * d;
             }
-        }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.001) * e * e + T::constant(0.01) * d * d;
-        }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost += T::constant(0.001) * e * e + T::constant(0.01) * d * d;
-        }
-        if !finite(&grad) {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        Ok((
-            cost,
-            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i])),
-        ))
-    }
-    #[inline(always)]
-    fn predict(
-        moves: &[[T; 2usize]; 3usize],
-        state: &DiffDriveState<T>,
-        reference: &DiffDriveReference<T>,
-        params: &DiffDriveParams<T>,
-    ) -> (T, [[T; 3usize]; 20usize]) {
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut x = state.to_array();
-        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 20usize];
-        for k in 0..20usize {
-            x = DiffDrive::step(&x, &moves[k.min(2usize)], &p);
-            states[k] = x;
-            let obs = DiffDrive::observed(&x, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(10.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(10.0) * e * e;
-            if k == 19usize {
-                let e = obs[0usize] - reference.track[k][0usize];
-                cost += T::constant(50.0) * e * e;
-                let e = obs[1usize] - reference.track[k][1usize];
-                cost += T::constant(50.0) * e * e;
-                let e = obs[2usize] - reference.track[k][2usize];
-                cost += T::constant(2.0) * e * e;
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
             }
-        }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.001) * e * e + T::constant(0.01) * d * d;
-        }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost += T::constant(0.001) * e * e + T::constant(0.01) * d * d;
-        }
-        (cost, states)
-    }
-    fn states(&self) -> [[T; 3usize]; 20usize] {
-        ::core::array::from_fn(|k| self.xbar[k + 1])
-    }
-}
-impl DiffDrive {
-    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-    pub fn new() -> Self {
-        Self::default()
-    }
-    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing), counted in the macro (a penalty over an array for
-    /// one entry).
-    pub const GENERATED_OPERATIONS: usize = 7077usize;
-    /// Arithmetic operations of one adjoint gradient with the objective (the
-    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
-    pub const GRADIENT_OPERATIONS: usize = 5248usize;
-    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
-    pub const OBJECTIVE_OPERATIONS: usize = 1536usize;
-    /// Whether the condensing code is unrolled over the stages (else a loop).
-    pub const UNROLLED: bool = true;
-}
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for DiffDrive<T> {
-    fn default() -> Self {
-        Self {
-            solver: ::mpc_runtime::__private::Solver::new(DiffDriveKernels::default()),
-        }
-    }
-}
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DiffDrive<T> {
-    /// Forgets the previous solution: the next solve starts cold, from zero moves.
-    pub fn reset(&mut self) {
-        self.solver.reset();
-    }
-    /// The moves of the last successful solve.
-    pub fn moves(&self) -> [DiffDriveInput<T>; 3usize] {
-        self.solver.moves().map(DiffDriveInput::from_array)
-    }
-    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
-    pub fn start_moves(&self) -> [DiffDriveInput<T>; 3usize] {
-        self.solver.start_moves().map(DiffDriveInput::from_array)
-    }
-    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
-    pub fn set_moves(&mut self, moves: &[DiffDriveInput<T>; 3usize]) {
-        self.solver.set_start(moves.map(|m| m.to_array()));
-    }
-    /// The QP of the last linearisation (the tests compare it with the witness's); after
-    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
-    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 4usize> {
-        self.solver.qp()
-    }
-    /// The QP a solve would build at `moves`: the model linearised and condensed along
-    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
-    /// at the iterate before its answer when it stopped on the gradient alone).
-    /// Changes the linearisation, not the moves or the warm start.
-    pub fn qp_at(
-        &mut self,
-        state: &DiffDriveState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &DiffDriveReference<T>,
-        params: &DiffDriveParams<T>,
-    ) -> Result<
-        &::mpc_runtime::qp::QpProblem<T, 6usize, 4usize>,
-        ::mpc_runtime::mpc::SolveError,
-    > {
-        self.solver.qp_at(moves, state, reference, params)
-    }
-    /// The objective of `moves` from `state`: the cost of the declared problem with
-    /// the model simulated, the soft bounds' slacks at their smallest (the
-    /// violations), and the penalties summed over their arrays' entries.
-    pub fn objective(
-        state: &DiffDriveState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &DiffDriveReference<T>,
-        params: &DiffDriveParams<T>,
-    ) -> T {
-        <DiffDriveKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            2usize,
-            3usize,
-            6usize,
-            4usize,
-        >>::predict(moves, state, reference, params)
-            .0
-    }
-    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
-    /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack), by the adjoint: one pass simulating `moves` with
-    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
-    /// gradient back. Overwrites the controller's linearisation (not its moves).
-    pub fn objective_gradient(
-        &mut self,
-        state: &DiffDriveState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &DiffDriveReference<T>,
-        params: &DiffDriveParams<T>,
-    ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
-        <DiffDriveKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            2usize,
-            3usize,
-            6usize,
-            4usize,
-        >>::check(state, reference, params)?;
-        let (_, grad) = <DiffDriveKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            2usize,
-            3usize,
-            6usize,
-            4usize,
-        >>::value_and_gradient(
-            &mut self.solver.kernels,
-            moves,
-            state,
-            reference,
-            params,
-        )?;
-        let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
-        flat.copy_from_slice(grad.as_flattened());
-        Ok(flat)
-    }
-    ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    pub fn solve(
-        &mut self,
-        state: &DiffDriveState<T>,
-        reference: &DiffDriveReference<T>,
-        params: &DiffDriveParams<T>,
-    ) -> Result<DiffDriveStep<T>, ::mpc_runtime::mpc::SolveError> {
-        self.solver
-            .solve_once(::mpc_runtime::mpc::WarmStart::Shift, state, reference, params)
-            .map(::mpc_runtime::__private::step)
-    }
-}
-#[allow(clippy::identity_op)]
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ::mpc_runtime::mpc::Controller<T>
-for DiffDrive<T> {
-    fn solve_flat(
-        &mut self,
-        a: &::mpc_runtime::mpc::Arguments<'_, T>,
-        decision: &mut [T],
-    ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
-        let lengths = [
-            (a.state.len(), 3usize),
-            (a.track.len(), 60usize),
-            (a.input_reference.len(), 2usize),
-            (a.previous_input.len(), 2usize),
-            (a.params.len(), 0usize),
-            (decision.len(), 6usize),
-        ];
-        if lengths.iter().any(|(got, want)| got != want) {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        let reference = DiffDriveReference {
-            track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
-                a.track[k * 3usize + c]
-            })),
-            input: DiffDriveInput::from_array(
-                ::core::array::from_fn(|i| a.input_reference[i]),
-            ),
-            previous_input: DiffDriveInput::from_array(
-                ::core::array::from_fn(|i| a.previous_input[i]),
-            ),
-        };
-        let state = DiffDriveState::from_array(::core::array::from_fn(|i| a.state[i]));
-        let params = DiffDriveParams::from_scalars(
-            ::core::array::from_fn(|i| a.params[i]),
-        );
-        if !a.arrays.is_empty() {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        let step = self.solve(&state, &reference, &params)?;
-        for (j, m) in step.moves.iter().enumerate() {
-            for (i, v) in m.to_array().iter().enumerate() {
-                decision[j * 2usize + i] = *v;
-            }
-        }
-        for (s, v) in step.slacks.iter().enumerate() {
-            decision[6usize + s] = *v;
-        }
-        Ok(::mpc_runtime::mpc::Outcome {
-            status: step.status,
-            iterations: step.iterations,
-            qp_iterations: step.qp_iterations,
-            kkt_residual: step.kkt_residual,
-            objective: step.objective,
-            step_length: step.step_length,
-        })
-    }
-    fn set_moves_flat(
-        &mut self,
-        moves: &[T],
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
-        if moves.len() != 6usize {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        self.solver
-            .set_start(
+            Ok((
+                cost,
                 ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
-                    moves[j * 2usize + i]
+                    grad[j * 2usize + i]
                 })),
+            ))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 2usize]; 3usize],
+            state: &DiffDriveState<T>,
+            reference: &DiffDriveReference<T>,
+            params: &DiffDriveParams<T>,
+        ) -> (T, [[T; 3usize]; 20usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 20usize];
+            for k in 0..20usize {
+                x = DiffDrive::step(&x, &moves[k.min(2usize)], &p);
+                states[k] = x;
+                let obs = DiffDrive::observed(&x, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                if k == 19usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(50.0) * e * e;
+                    let e = obs[1usize] - reference.track[k][1usize];
+                    cost += T::constant(50.0) * e * e;
+                    let e = obs[2usize] - reference.track[k][2usize];
+                    cost += T::constant(2.0) * e * e;
+                }
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.001) * e * e + T::constant(0.01) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.001) * e * e + T::constant(0.01) * d * d;
+            }
+            (cost, states)
+        }
+        fn states(&self) -> [[T; 3usize]; 20usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl DiffDrive {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 7077usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 5248usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 1536usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = true;
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for DiffDrive<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private::Solver::new(
+                    DiffDriveKernels::default(),
+                ),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DiffDrive<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [DiffDriveInput<T>; 3usize] {
+            self.solver.moves().map(DiffDriveInput::from_array)
+        }
+        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        pub fn start_moves(&self) -> [DiffDriveInput<T>; 3usize] {
+            self.solver.start_moves().map(DiffDriveInput::from_array)
+        }
+        ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+        pub fn set_moves(&mut self, moves: &[DiffDriveInput<T>; 3usize]) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 4usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &DiffDriveState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &DiffDriveReference<T>,
+            params: &DiffDriveParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 6usize, 4usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &DiffDriveState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &DiffDriveReference<T>,
+            params: &DiffDriveParams<T>,
+        ) -> T {
+            <DiffDriveKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                6usize,
+                4usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &DiffDriveState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &DiffDriveReference<T>,
+            params: &DiffDriveParams<T>,
+        ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
+            <DiffDriveKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                6usize,
+                4usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <DiffDriveKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                6usize,
+                4usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &DiffDriveState<T>,
+            reference: &DiffDriveReference<T>,
+            params: &DiffDriveParams<T>,
+        ) -> Result<DiffDriveStep<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_once(
+                    ::mpc_runtime::mpc::WarmStart::Shift,
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for DiffDrive<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 3usize),
+                (a.track.len(), 60usize),
+                (a.input_reference.len(), 2usize),
+                (a.previous_input.len(), 2usize),
+                (a.params.len(), 0usize),
+                (decision.len(), 6usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = DiffDriveReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 3usize + c]
+                })),
+                input: DiffDriveInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: DiffDriveInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = DiffDriveState::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
             );
-        Ok(())
+            let params = DiffDriveParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 2usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[6usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 6usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 2usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn reset(&mut self) {
+            DiffDrive::reset(self)
+        }
     }
-    fn reset(&mut self) {
-        DiffDrive::reset(self)
-    }
-}
+};

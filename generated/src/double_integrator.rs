@@ -21,89 +21,22 @@ pub struct DoubleIntegrator<T = f64> {
 ///The states of [`DoubleIntegrator`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct DoubleIntegratorState<S = f64> {
-    #[allow(missing_docs)]
+    ///State `p`.
     pub p: S,
-    #[allow(missing_docs)]
+    ///State `v`.
     pub v: S,
-}
-impl<S: Copy> DoubleIntegratorState<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 2usize] {
-        [self.p, self.v]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 2usize]) -> Self {
-        Self {
-            p: values[0usize],
-            v: values[1usize],
-        }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for DoubleIntegratorState<S> {
-    fn to_array(&self) -> [S; 2usize] {
-        DoubleIntegratorState::to_array(self)
-    }
-    fn from_array(values: [S; 2usize]) -> Self {
-        DoubleIntegratorState::from_array(values)
-    }
 }
 ///The inputs of [`DoubleIntegrator`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct DoubleIntegratorInput<S = f64> {
-    #[allow(missing_docs)]
+    ///Input `a`.
     pub a: S,
-}
-impl<S: Copy> DoubleIntegratorInput<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 1usize] {
-        [self.a]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 1usize]) -> Self {
-        Self { a: values[0usize] }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 1usize> for DoubleIntegratorInput<S> {
-    fn to_array(&self) -> [S; 1usize] {
-        DoubleIntegratorInput::to_array(self)
-    }
-    fn from_array(values: [S; 1usize]) -> Self {
-        DoubleIntegratorInput::from_array(values)
-    }
 }
 ///The run-time parameters of [`DoubleIntegrator`], given at each solve.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DoubleIntegratorParams<S = f64> {
     #[doc(hidden)]
     pub _scalar: ::core::marker::PhantomData<S>,
-}
-impl<S: Copy + Default> Default for DoubleIntegratorParams<S> {
-    fn default() -> Self {
-        Self {
-            _scalar: ::core::marker::PhantomData,
-        }
-    }
-}
-impl<S: Copy> DoubleIntegratorParams<S> {
-    /// The scalar parameters in declaration order.
-    pub fn scalars(&self) -> [S; 0usize] {
-        []
-    }
-}
-impl<S: Copy + Default> DoubleIntegratorParams<S> {
-    /// Parameters with these scalars (in declaration order) and empty arrays.
-    #[allow(unused_variables)]
-    pub fn from_scalars(values: [S; 0usize]) -> Self {
-        Self { ..Default::default() }
-    }
-}
-impl<S: ::mpc_runtime::Real> DoubleIntegratorParams<S> {
-    /// Whether every scalar and every entry in use is finite.
-    pub fn is_finite(&self) -> bool {
-        self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
-    }
 }
 ///What [`DoubleIntegrator`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..20`), over the columns `[p, v]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -115,24 +48,6 @@ pub struct DoubleIntegratorReference<S = f64> {
     /// The input applied before this step: the increments' starting point.
     pub previous_input: DoubleIntegratorInput<S>,
 }
-impl<S: Copy + Default> Default for DoubleIntegratorReference<S> {
-    fn default() -> Self {
-        Self {
-            track: [[S::default(); 2usize]; 20usize],
-            input: Default::default(),
-            previous_input: Default::default(),
-        }
-    }
-}
-impl<S: Copy + Default> DoubleIntegratorReference<S> {
-    /// The same reference row at every stage.
-    pub fn constant(row: [S; 2usize]) -> Self {
-        Self {
-            track: [row; 20usize],
-            ..Default::default()
-        }
-    }
-}
 ///The answer of [`DoubleIntegrator::solve`].
 pub type DoubleIntegratorStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
@@ -141,154 +56,6 @@ pub type DoubleIntegratorStep<T = f64> = ::mpc_runtime::mpc::Step<
     4usize,
     0usize,
 >;
-impl DoubleIntegrator {
-    /// Number of states.
-    pub const STATES: usize = 2usize;
-    /// Number of inputs.
-    pub const INPUTS: usize = 1usize;
-    /// Number of scalar run-time parameters.
-    pub const PARAMS: usize = 0usize;
-    /// Prediction horizon `Np`.
-    pub const HORIZON: usize = 20usize;
-    /// Control moves `Nc` (the last one held to `Np`).
-    pub const MOVES: usize = 4usize;
-    /// Columns of the reference window.
-    pub const REFERENCE: usize = 2usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 0usize;
-    /// Slack variables (one per soft bound, side and stage).
-    pub const SLACKS: usize = 0usize;
-    /// Variables of the condensed QP: the moves, then the slacks.
-    pub const QP_VARIABLES: usize = 4usize;
-    /// General rows of the condensed QP: the soft rows, then the increment rows.
-    pub const QP_ROWS: usize = 0usize;
-    ///The declared dynamics: `x+ = f(x, u, p)`.
-    #[allow(unused_variables, clippy::all)]
-    pub fn dynamics<S: ::mpc_runtime::Scalar>(
-        x: &[S; 2usize],
-        u: &[S; 1usize],
-        p: &[S; 0usize],
-    ) -> [S; 2usize] {
-        let t1: S = x[1];
-        let t2: S = u[0];
-        let t10: S = x[0] + t1 * S::constant(0.1)
-            + t2 * S::constant(0.005000000000000001);
-        let t12: S = t1 + t2 * S::constant(0.1);
-        [t10, t12]
-    }
-    /// The discrete model over one sample: the declared dynamics, discretised.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn step<S: ::mpc_runtime::Scalar>(
-        x: &[S; 2usize],
-        u: &[S; 1usize],
-        p: &[S; 0usize],
-    ) -> [S; 2usize] {
-        let t1: S = x[1];
-        let t2: S = u[0];
-        let t10: S = x[0] + t1 * S::constant(0.1)
-            + t2 * S::constant(0.005000000000000001);
-        let t12: S = t1 + t2 * S::constant(0.1);
-        [t10, t12]
-    }
-    /// The declared outputs.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn outputs<S: ::mpc_runtime::Scalar>(
-        x: &[S; 2usize],
-        p: &[S; 0usize],
-    ) -> [S; 0usize] {
-        []
-    }
-    ///The step and its Jacobian's 0 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn linearize<S: ::mpc_runtime::Scalar>(
-        x: &[S; 2usize],
-        u: &[S; 1usize],
-        p: &[S; 0usize],
-    ) -> ([S; 2usize], [S; 0usize]) {
-        let t1: S = x[1];
-        let t2: S = u[0];
-        let t10: S = x[0] + t1 * S::constant(0.1)
-            + t2 * S::constant(0.005000000000000001);
-        let t12: S = t1 + t2 * S::constant(0.1);
-        ([t10, t12], [])
-    }
-    ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn observe<S: ::mpc_runtime::Scalar>(
-        x: &[S; 2usize],
-        p: &[S; 0usize],
-    ) -> ([S; 2usize], [S; 0usize]) {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        ([t0, t1], [])
-    }
-    /// The observed quantities alone (what the objective needs).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn observed<S: ::mpc_runtime::Scalar>(
-        x: &[S; 2usize],
-        p: &[S; 0usize],
-    ) -> [S; 2usize] {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        [t0, t1]
-    }
-}
-impl<T> ::mpc_runtime::mpc::Model for DoubleIntegrator<T> {
-    const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
-        name: "DoubleIntegrator",
-        states: &["p", "v"],
-        inputs: &["a"],
-        params: &[],
-        outputs: &[],
-        prediction: 20usize,
-        control: 4usize,
-        reference: &[
-            ::mpc_runtime::mpc::Quantity::State(0usize),
-            ::mpc_runtime::mpc::Quantity::State(1usize),
-        ],
-        track: &[
-            (::mpc_runtime::mpc::Quantity::State(0usize), 10f64),
-            (::mpc_runtime::mpc::Quantity::State(1usize), 1f64),
-        ],
-        terminal: &[(::mpc_runtime::mpc::Quantity::State(0usize), 50f64)],
-        input_weight: &[0.1f64],
-        input_rate_weight: &[0f64],
-        bounds: &[
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
-                lower: ::mpc_runtime::mpc::Limit::Constant(-1f64),
-                upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
-                soft: None,
-            },
-        ],
-        penalties: &[],
-        arrays: &[],
-        mode: ::mpc_runtime::mpc::Mode::Qp,
-        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
-    };
-    fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
-        let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
-        let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
-        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-        next.copy_from_slice(&DoubleIntegrator::step(&x, &u, &p));
-    }
-    fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
-        let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-        y.copy_from_slice(&DoubleIntegrator::outputs(&x, &p));
-    }
-    #[allow(unused_variables)]
-    fn penalty<S: ::mpc_runtime::Scalar>(j: usize, x: &[S], p: &[S], entry: &[S]) -> S {
-        let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-        panic!("{} has no penalty {j}", "DoubleIntegrator")
-    }
-}
 ///The kernels of [`DoubleIntegrator`]'s problem and their workspace.
 #[derive(Clone, Debug)]
 struct DoubleIntegratorKernels<T> {
@@ -298,676 +65,927 @@ struct DoubleIntegratorKernels<T> {
     obs_jac: [[T; 0usize]; 20usize],
     factor: ::mpc_runtime::qp::QpFactor<T, 4usize>,
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-for DoubleIntegratorKernels<T> {
-    fn default() -> Self {
-        Self {
-            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 21usize],
-            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
-            obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
-            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
-            factor: ::mpc_runtime::__private::block_factor(
-                &DoubleIntegrator::FACTOR,
-                DoubleIntegrator::SLACK_FACTOR,
-            ),
-        }
-    }
-}
 #[allow(clippy::all, unused_variables, unused_mut)]
-impl<
-    T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-> ::mpc_runtime::__private::Kernels<T, 1usize, 4usize, 4usize, 0usize>
-for DoubleIntegratorKernels<T> {
-    type State = DoubleIntegratorState<T>;
-    type Reference = DoubleIntegratorReference<T>;
-    type Params = DoubleIntegratorParams<T>;
-    type States = [[T; 2usize]; 20usize];
-    const LINEARIZATION_OPERATIONS: usize = DoubleIntegrator::GENERATED_OPERATIONS;
-    const GRADIENT_OPERATIONS: usize = DoubleIntegrator::GRADIENT_OPERATIONS;
-    const OBJECTIVE_OPERATIONS: usize = DoubleIntegrator::OBJECTIVE_OPERATIONS;
-    fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 4usize, 0usize>) {
-        qp.h[0][0] = T::constant(9.732500000000009);
-        qp.h[1][0] = T::constant(8.918000000000008);
-        qp.h[0][1] = T::constant(8.918000000000008);
-        qp.h[1][1] = T::constant(8.572000000000008);
-        qp.h[2][0] = T::constant(8.305500000000007);
-        qp.h[0][2] = T::constant(8.305500000000007);
-        qp.h[2][1] = T::constant(7.806500000000007);
-        qp.h[1][2] = T::constant(7.806500000000007);
-        qp.h[2][2] = T::constant(7.507500000000007);
-        qp.h[3][0] = T::constant(59.10900000000003);
-        qp.h[0][3] = T::constant(59.10900000000003);
-        qp.h[3][1] = T::constant(55.87900000000002);
-        qp.h[1][3] = T::constant(55.87900000000002);
-        qp.h[3][2] = T::constant(52.649000000000015);
-        qp.h[2][3] = T::constant(52.649000000000015);
-        qp.h[3][3] = T::constant(408.38699999999994);
+const _: () = {
+    impl<S: Copy> DoubleIntegratorState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 2usize] {
+            [self.p, self.v]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 2usize]) -> Self {
+            Self {
+                p: values[0usize],
+                v: values[1usize],
+            }
+        }
     }
-    fn check(
-        state: &DoubleIntegratorState<T>,
-        reference: &DoubleIntegratorReference<T>,
-        params: &DoubleIntegratorParams<T>,
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
-        use ::mpc_runtime::mpc::{Argument, SolveError};
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
-        if !finite(&state.to_array()) {
-            return Err(SolveError::NonFinite(Argument::State));
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for DoubleIntegratorState<S> {
+        fn to_array(&self) -> [S; 2usize] {
+            DoubleIntegratorState::to_array(self)
         }
-        if !reference.track.iter().all(|r| finite(r))
-            || !finite(&reference.input.to_array())
-        {
-            return Err(SolveError::NonFinite(Argument::Reference));
+        fn from_array(values: [S; 2usize]) -> Self {
+            DoubleIntegratorState::from_array(values)
         }
-        if !finite(&reference.previous_input.to_array()) {
-            return Err(SolveError::NonFinite(Argument::PreviousInput));
-        }
-        if !params.is_finite() {
-            return Err(SolveError::NonFinite(Argument::Params));
-        }
-        Ok(())
     }
-    #[inline(always)]
-    fn linearize(
-        &mut self,
-        moves: &[[T; 1usize]; 4usize],
-        state: &DoubleIntegratorState<T>,
-        reference: &DoubleIntegratorReference<T>,
-        params: &DoubleIntegratorParams<T>,
-    ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+    impl<S: Copy> DoubleIntegratorInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 1usize] {
+            [self.a]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 1usize]) -> Self {
+            Self { a: values[0usize] }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 1usize> for DoubleIntegratorInput<S> {
+        fn to_array(&self) -> [S; 1usize] {
+            DoubleIntegratorInput::to_array(self)
+        }
+        fn from_array(values: [S; 1usize]) -> Self {
+            DoubleIntegratorInput::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for DoubleIntegratorParams<S> {
+        fn default() -> Self {
+            Self {
+                _scalar: ::core::marker::PhantomData,
+            }
+        }
+    }
+    impl<S: Copy> DoubleIntegratorParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 0usize] {
+            []
+        }
+    }
+    impl<S: Copy + Default> DoubleIntegratorParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 0usize]) -> Self {
+            Self { ..Default::default() }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> DoubleIntegratorParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for DoubleIntegratorReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 2usize]; 20usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> DoubleIntegratorReference<S> {
+        /// The same reference row at every stage.
+        pub fn constant(row: [S; 2usize]) -> Self {
+            Self {
+                track: [row; 20usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl DoubleIntegrator {
+        /// Number of states.
+        pub const STATES: usize = 2usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 1usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 20usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 4usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 2usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 0usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 0usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 4usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 0usize;
+        ///The declared dynamics: `x+ = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 2usize] {
+            let t1: S = x[1];
+            let t2: S = u[0];
+            let t10: S = x[0] + t1 * S::constant(0.1)
+                + t2 * S::constant(0.005000000000000001);
+            let t12: S = t1 + t2 * S::constant(0.1);
+            [t10, t12]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 2usize] {
+            let t1: S = x[1];
+            let t2: S = u[0];
+            let t10: S = x[0] + t1 * S::constant(0.1)
+                + t2 * S::constant(0.005000000000000001);
+            let t12: S = t1 + t2 * S::constant(0.1);
+            [t10, t12]
+        }
+        /// The declared outputs.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 0usize] {
+            []
+        }
+        ///The step and its Jacobian's 0 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> ([S; 2usize], [S; 0usize]) {
+            let t1: S = x[1];
+            let t2: S = u[0];
+            let t10: S = x[0] + t1 * S::constant(0.1)
+                + t2 * S::constant(0.005000000000000001);
+            let t12: S = t1 + t2 * S::constant(0.1);
+            ([t10, t12], [])
+        }
+        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> ([S; 2usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            ([t0, t1], [])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 2usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            [t0, t1]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for DoubleIntegrator<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "DoubleIntegrator",
+            states: &["p", "v"],
+            inputs: &["a"],
+            params: &[],
+            outputs: &[],
+            prediction: 20usize,
+            control: 4usize,
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::State(0usize),
+                ::mpc_runtime::mpc::Quantity::State(1usize),
+            ],
+            track: &[
+                (::mpc_runtime::mpc::Quantity::State(0usize), 10f64),
+                (::mpc_runtime::mpc::Quantity::State(1usize), 1f64),
+            ],
+            terminal: &[(::mpc_runtime::mpc::Quantity::State(0usize), 50f64)],
+            input_weight: &[0.1f64],
+            input_rate_weight: &[0f64],
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-1f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
+                    soft: None,
+                },
+            ],
+            penalties: &[],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Qp,
+            warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
         };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..20usize {
-            let u = moves[k.min(3usize)];
-            let next = DoubleIntegrator::step(&self.xbar[k], &u, &p);
-            let (obs, obs_jac) = DoubleIntegrator::observe(&next, &p);
-            finite_model = finite_model & finite(&next) & finite(&obs)
-                & finite(&obs_jac);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(10.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(1.0) * e * e;
-            if k == 19usize {
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&DoubleIntegrator::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+            let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&DoubleIntegrator::outputs(&x, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            panic!("{} has no penalty {j}", "DoubleIntegrator")
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for DoubleIntegratorKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 21usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
+                factor: ::mpc_runtime::__private::block_factor(
+                    &DoubleIntegrator::FACTOR,
+                    DoubleIntegrator::SLACK_FACTOR,
+                ),
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private::Kernels<T, 1usize, 4usize, 4usize, 0usize>
+    for DoubleIntegratorKernels<T> {
+        type State = DoubleIntegratorState<T>;
+        type Reference = DoubleIntegratorReference<T>;
+        type Params = DoubleIntegratorParams<T>;
+        type States = [[T; 2usize]; 20usize];
+        const LINEARIZATION_OPERATIONS: usize = DoubleIntegrator::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = DoubleIntegrator::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = DoubleIntegrator::OBJECTIVE_OPERATIONS;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 4usize, 0usize>) {
+            qp.h[0][0] = T::constant(9.732500000000009);
+            qp.h[1][0] = T::constant(8.918000000000008);
+            qp.h[0][1] = T::constant(8.918000000000008);
+            qp.h[1][1] = T::constant(8.572000000000008);
+            qp.h[2][0] = T::constant(8.305500000000007);
+            qp.h[0][2] = T::constant(8.305500000000007);
+            qp.h[2][1] = T::constant(7.806500000000007);
+            qp.h[1][2] = T::constant(7.806500000000007);
+            qp.h[2][2] = T::constant(7.507500000000007);
+            qp.h[3][0] = T::constant(59.10900000000003);
+            qp.h[0][3] = T::constant(59.10900000000003);
+            qp.h[3][1] = T::constant(55.87900000000002);
+            qp.h[1][3] = T::constant(55.87900000000002);
+            qp.h[3][2] = T::constant(52.649000000000015);
+            qp.h[2][3] = T::constant(52.649000000000015);
+            qp.h[3][3] = T::constant(408.38699999999994);
+        }
+        fn check(
+            state: &DoubleIntegratorState<T>,
+            reference: &DoubleIntegratorReference<T>,
+            params: &DoubleIntegratorParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 1usize]; 4usize],
+            state: &DoubleIntegratorState<T>,
+            reference: &DoubleIntegratorReference<T>,
+            params: &DoubleIntegratorParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..20usize {
+                let u = moves[k.min(3usize)];
+                let next = DoubleIntegrator::step(&self.xbar[k], &u, &p);
+                let (obs, obs_jac) = DoubleIntegrator::observe(&next, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
-                cost += T::constant(50.0) * e * e;
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(1.0) * e * e;
+                if k == 19usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(50.0) * e * e;
+                }
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
             }
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            self.xbar[k + 1] = next;
+            for j in 0..4usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
         }
-        for j in 0..4usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
-        }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        Ok(cost)
-    }
-    #[inline(always)]
-    fn condense(
-        &mut self,
-        qp: &mut ::mpc_runtime::qp::QpProblem<T, 4usize, 0usize>,
-        moves: &[[T; 1usize]; 4usize],
-        reference: &DoubleIntegratorReference<T>,
-    ) {
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        {
-            let c9: T = uref[0] * T::constant(-0.2);
-            let c55: T = self.obs[1][0] - reference.track[1][0];
-            let c65: T = T::constant(0.2) * (self.obs[1][1] - reference.track[1][1]);
-            let c85: T = self.obs[2][0] - reference.track[2][0];
-            let c99: T = T::constant(0.2) * (self.obs[2][1] - reference.track[2][1]);
-            let c124: T = self.obs[3][0] - reference.track[3][0];
-            let c142: T = T::constant(0.2) * (self.obs[3][1] - reference.track[3][1]);
-            let c168: T = self.obs[4][0] - reference.track[4][0];
-            let c191: T = self.obs[4][1] - reference.track[4][1];
-            let c192: T = T::constant(0.2) * c191;
-            let c227: T = self.obs[5][0] - reference.track[5][0];
-            let c252: T = self.obs[5][1] - reference.track[5][1];
-            let c253: T = T::constant(0.2) * c252;
-            let c289: T = self.obs[6][0] - reference.track[6][0];
-            let c313: T = self.obs[6][1] - reference.track[6][1];
-            let c314: T = T::constant(0.2) * c313;
-            let c349: T = self.obs[7][0] - reference.track[7][0];
-            let c373: T = self.obs[7][1] - reference.track[7][1];
-            let c374: T = T::constant(0.2) * c373;
-            let c407: T = self.obs[8][0] - reference.track[8][0];
-            let c432: T = self.obs[8][1] - reference.track[8][1];
-            let c433: T = T::constant(0.2) * c432;
-            let c470: T = self.obs[9][0] - reference.track[9][0];
-            let c495: T = self.obs[9][1] - reference.track[9][1];
-            let c496: T = T::constant(0.2) * c495;
-            let c531: T = self.obs[10][0] - reference.track[10][0];
-            let c556: T = self.obs[10][1] - reference.track[10][1];
-            let c557: T = T::constant(0.2) * c556;
-            let c594: T = self.obs[11][0] - reference.track[11][0];
-            let c619: T = self.obs[11][1] - reference.track[11][1];
-            let c620: T = T::constant(0.2) * c619;
-            let c657: T = self.obs[12][0] - reference.track[12][0];
-            let c682: T = self.obs[12][1] - reference.track[12][1];
-            let c683: T = T::constant(0.2) * c682;
-            let c720: T = self.obs[13][0] - reference.track[13][0];
-            let c745: T = self.obs[13][1] - reference.track[13][1];
-            let c746: T = T::constant(0.2) * c745;
-            let c783: T = self.obs[14][0] - reference.track[14][0];
-            let c808: T = self.obs[14][1] - reference.track[14][1];
-            let c809: T = T::constant(0.2) * c808;
-            let c845: T = self.obs[15][0] - reference.track[15][0];
-            let c870: T = self.obs[15][1] - reference.track[15][1];
-            let c871: T = T::constant(0.2) * c870;
-            let c909: T = self.obs[16][0] - reference.track[16][0];
-            let c934: T = self.obs[16][1] - reference.track[16][1];
-            let c935: T = T::constant(0.2) * c934;
-            let c972: T = self.obs[17][0] - reference.track[17][0];
-            let c997: T = self.obs[17][1] - reference.track[17][1];
-            let c998: T = T::constant(0.2) * c997;
-            let c1033: T = self.obs[18][0] - reference.track[18][0];
-            let c1058: T = self.obs[18][1] - reference.track[18][1];
-            let c1059: T = T::constant(0.2) * c1058;
-            let c1095: T = self.obs[19][0] - reference.track[19][0];
-            let c1120: T = self.obs[19][1] - reference.track[19][1];
-            let c1121: T = T::constant(0.2) * c1120;
-            let c1140: T = c9 + moves[0][0] * T::constant(0.2)
-                + (self.obs[0][0] - reference.track[0][0])
-                    * T::constant(0.10000000000000002)
-                + T::constant(0.2) * (self.obs[0][1] - reference.track[0][1])
-                + c55 * T::constant(0.30000000000000004) + c65
-                + c85 * T::constant(0.5000000000000001) + c99
-                + c124 * T::constant(0.7000000000000001) + c142
-                + c168 * T::constant(0.9000000000000001) + c192 + c227 * T::constant(1.1)
-                + c253 + c289 * T::constant(1.3) + c314
-                + c349 * T::constant(1.5000000000000002) + c374
-                + c407 * T::constant(1.7000000000000004) + c433
-                + c470 * T::constant(1.9000000000000006) + c496
-                + c531 * T::constant(2.1000000000000005) + c557
-                + c594 * T::constant(2.3000000000000007) + c620
-                + c657 * T::constant(2.500000000000001) + c683
-                + c720 * T::constant(2.700000000000001) + c746
-                + c783 * T::constant(2.9000000000000012) + c809
-                + c845 * T::constant(3.1000000000000014) + c871
-                + c909 * T::constant(3.3000000000000016) + c935
-                + c972 * T::constant(3.5000000000000018) + c998
-                + c1033 * T::constant(3.700000000000002) + c1059
-                + c1095 * T::constant(3.900000000000002) + c1121
-                + c1095 * T::constant(19.50000000000001);
-            let c1145: T = c9 + moves[1][0] * T::constant(0.2)
-                + T::constant(0.10000000000000002) * c55 + c65
-                + T::constant(0.30000000000000004) * c85 + c99
-                + T::constant(0.5000000000000001) * c124 + c142
-                + T::constant(0.7000000000000001) * c168 + c192
-                + T::constant(0.9000000000000001) * c227 + c253 + T::constant(1.1) * c289
-                + c314 + T::constant(1.3) * c349 + c374
-                + T::constant(1.5000000000000002) * c407 + c433
-                + T::constant(1.7000000000000004) * c470 + c496
-                + T::constant(1.9000000000000006) * c531 + c557
-                + T::constant(2.1000000000000005) * c594 + c620
-                + T::constant(2.3000000000000007) * c657 + c683
-                + T::constant(2.500000000000001) * c720 + c746
-                + T::constant(2.700000000000001) * c783 + c809
-                + T::constant(2.9000000000000012) * c845 + c871
-                + T::constant(3.1000000000000014) * c909 + c935
-                + T::constant(3.3000000000000016) * c972 + c998
-                + T::constant(3.5000000000000018) * c1033 + c1059
-                + T::constant(3.700000000000002) * c1095 + c1121
-                + c1095 * T::constant(18.50000000000001);
-            let c1152: T = c9 + moves[2][0] * T::constant(0.2)
-                + T::constant(0.10000000000000002) * c85 + c99
-                + T::constant(0.30000000000000004) * c124 + c142
-                + T::constant(0.5000000000000001) * c168 + c192
-                + T::constant(0.7000000000000001) * c227 + c253
-                + T::constant(0.9000000000000001) * c289 + c314 + T::constant(1.1) * c349
-                + c374 + T::constant(1.3) * c407 + c433
-                + T::constant(1.5000000000000002) * c470 + c496
-                + T::constant(1.7000000000000004) * c531 + c557
-                + T::constant(1.9000000000000006) * c594 + c620
-                + T::constant(2.1000000000000005) * c657 + c683
-                + T::constant(2.3000000000000007) * c720 + c746
-                + T::constant(2.500000000000001) * c783 + c809
-                + T::constant(2.700000000000001) * c845 + c871
-                + T::constant(2.9000000000000012) * c909 + c935
-                + T::constant(3.1000000000000014) * c972 + c998
-                + T::constant(3.3000000000000016) * c1033 + c1059
-                + T::constant(3.5000000000000018) * c1095 + c1121
-                + c1095 * T::constant(17.50000000000001);
-            let c1161: T = c9 + moves[3][0] * T::constant(0.2)
-                + T::constant(0.10000000000000002) * c124 + c142
-                + c168 * T::constant(0.4000000000000001) + c191 * T::constant(0.4)
-                + c227 * T::constant(0.9000000000000002)
-                + c252 * T::constant(0.6000000000000001)
-                + c289 * T::constant(1.6000000000000003) + c313 * T::constant(0.8)
-                + c349 * T::constant(2.5000000000000004) + c373
-                + c407 * T::constant(3.600000000000001) + c432 * T::constant(1.2)
-                + c470 * T::constant(4.900000000000001) + c495 * T::constant(1.4)
-                + c531 * T::constant(6.400000000000001)
-                + c556 * T::constant(1.5999999999999999)
-                + c594 * T::constant(8.100000000000001)
-                + c619 * T::constant(1.7999999999999998)
-                + c657 * T::constant(10.000000000000002)
-                + c682 * T::constant(1.9999999999999998)
-                + c720 * T::constant(12.100000000000001)
-                + c745 * T::constant(2.1999999999999997)
-                + c783 * T::constant(14.400000000000002) + c808 * T::constant(2.4)
-                + c845 * T::constant(16.900000000000002) + c870 * T::constant(2.6)
-                + c909 * T::constant(19.6) + c934 * T::constant(2.8000000000000003)
-                + c972 * T::constant(22.5) + c997 * T::constant(3.0000000000000004)
-                + c1033 * T::constant(25.599999999999994)
-                + c1058 * T::constant(3.2000000000000006) + c1095 * T::constant(28.9)
-                + c1120 * T::constant(3.400000000000001)
-                + c1095 * T::constant(144.49999999999997);
-            qp.g[0] = c1140;
-            qp.g[1] = c1145;
-            qp.g[2] = c1152;
-            qp.g[3] = c1161;
-        }
-    }
-    #[inline(always)]
-    fn bounds(
-        &self,
-        qp: &mut ::mpc_runtime::qp::QpProblem<T, 4usize, 0usize>,
-        reference: &DoubleIntegratorReference<T>,
-        params: &DoubleIntegratorParams<T>,
-    ) {
-        let p = params.scalars();
-        let uprev = reference.previous_input.to_array();
-        let lo: [T; 1usize] = [T::constant(-1.0)];
-        let hi: [T; 1usize] = [T::constant(1.0)];
-        for j in 0..4usize {
-            for i in 0..1usize {
-                qp.lb[j * 1usize + i] = lo[i];
-                qp.ub[j * 1usize + i] = hi[i];
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 4usize, 0usize>,
+            moves: &[[T; 1usize]; 4usize],
+            reference: &DoubleIntegratorReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c9: T = uref[0] * T::constant(-0.2);
+                let c55: T = self.obs[1][0] - reference.track[1][0];
+                let c65: T = T::constant(0.2) * (self.obs[1][1] - reference.track[1][1]);
+                let c85: T = self.obs[2][0] - reference.track[2][0];
+                let c99: T = T::constant(0.2) * (self.obs[2][1] - reference.track[2][1]);
+                let c124: T = self.obs[3][0] - reference.track[3][0];
+                let c142: T = T::constant(0.2)
+                    * (self.obs[3][1] - reference.track[3][1]);
+                let c168: T = self.obs[4][0] - reference.track[4][0];
+                let c191: T = self.obs[4][1] - reference.track[4][1];
+                let c192: T = T::constant(0.2) * c191;
+                let c227: T = self.obs[5][0] - reference.track[5][0];
+                let c252: T = self.obs[5][1] - reference.track[5][1];
+                let c253: T = T::constant(0.2) * c252;
+                let c289: T = self.obs[6][0] - reference.track[6][0];
+                let c313: T = self.obs[6][1] - reference.track[6][1];
+                let c314: T = T::constant(0.2) * c313;
+                let c349: T = self.obs[7][0] - reference.track[7][0];
+                let c373: T = self.obs[7][1] - reference.track[7][1];
+                let c374: T = T::constant(0.2) * c373;
+                let c407: T = self.obs[8][0] - reference.track[8][0];
+                let c432: T = self.obs[8][1] - reference.track[8][1];
+                let c433: T = T::constant(0.2) * c432;
+                let c470: T = self.obs[9][0] - reference.track[9][0];
+                let c495: T = self.obs[9][1] - reference.track[9][1];
+                let c496: T = T::constant(0.2) * c495;
+                let c531: T = self.obs[10][0] - reference.track[10][0];
+                let c556: T = self.obs[10][1] - reference.track[10][1];
+                let c557: T = T::constant(0.2) * c556;
+                let c594: T = self.obs[11][0] - reference.track[11][0];
+                let c619: T = self.obs[11][1] - reference.track[11][1];
+                let c620: T = T::constant(0.2) * c619;
+                let c657: T = self.obs[12][0] - reference.track[12][0];
+                let c682: T = self.obs[12][1] - reference.track[12][1];
+                let c683: T = T::constant(0.2) * c682;
+                let c720: T = self.obs[13][0] - reference.track[13][0];
+                let c745: T = self.obs[13][1] - reference.track[13][1];
+                let c746: T = T::constant(0.2) * c745;
+                let c783: T = self.obs[14][0] - reference.track[14][0];
+                let c808: T = self.obs[14][1] - reference.track[14][1];
+                let c809: T = T::constant(0.2) * c808;
+                let c845: T = self.obs[15][0] - reference.track[15][0];
+                let c870: T = self.obs[15][1] - reference.track[15][1];
+                let c871: T = T::constant(0.2) * c870;
+                let c909: T = self.obs[16][0] - reference.track[16][0];
+                let c934: T = self.obs[16][1] - reference.track[16][1];
+                let c935: T = T::constant(0.2) * c934;
+                let c972: T = self.obs[17][0] - reference.track[17][0];
+                let c997: T = self.obs[17][1] - reference.track[17][1];
+                let c998: T = T::constant(0.2) * c997;
+                let c1033: T = self.obs[18][0] - reference.track[18][0];
+                let c1058: T = self.obs[18][1] - reference.track[18][1];
+                let c1059: T = T::constant(0.2) * c1058;
+                let c1095: T = self.obs[19][0] - reference.track[19][0];
+                let c1120: T = self.obs[19][1] - reference.track[19][1];
+                let c1121: T = T::constant(0.2) * c1120;
+                let c1140: T = c9 + moves[0][0] * T::constant(0.2)
+                    + (self.obs[0][0] - reference.track[0][0])
+                        * T::constant(0.10000000000000002)
+                    + T::constant(0.2) * (self.obs[0][1] - reference.track[0][1])
+                    + c55 * T::constant(0.30000000000000004) + c65
+                    + c85 * T::constant(0.5000000000000001) + c99
+                    + c124 * T::constant(0.7000000000000001) + c142
+                    + c168 * T::constant(0.9000000000000001) + c192
+                    + c227 * T::constant(1.1) + c253 + c289 * T::constant(1.3) + c314
+                    + c349 * T::constant(1.5000000000000002) + c374
+                    + c407 * T::constant(1.7000000000000004) + c433
+                    + c470 * T::constant(1.9000000000000006) + c496
+                    + c531 * T::constant(2.1000000000000005) + c557
+                    + c594 * T::constant(2.3000000000000007) + c620
+                    + c657 * T::constant(2.500000000000001) + c683
+                    + c720 * T::constant(2.700000000000001) + c746
+                    + c783 * T::constant(2.9000000000000012) + c809
+                    + c845 * T::constant(3.1000000000000014) + c871
+                    + c909 * T::constant(3.3000000000000016) + c935
+                    + c972 * T::constant(3.5000000000000018) + c998
+                    + c1033 * T::constant(3.700000000000002) + c1059
+                    + c1095 * T::constant(3.900000000000002) + c1121
+                    + c1095 * T::constant(19.50000000000001);
+                let c1145: T = c9 + moves[1][0] * T::constant(0.2)
+                    + T::constant(0.10000000000000002) * c55 + c65
+                    + T::constant(0.30000000000000004) * c85 + c99
+                    + T::constant(0.5000000000000001) * c124 + c142
+                    + T::constant(0.7000000000000001) * c168 + c192
+                    + T::constant(0.9000000000000001) * c227 + c253
+                    + T::constant(1.1) * c289 + c314 + T::constant(1.3) * c349 + c374
+                    + T::constant(1.5000000000000002) * c407 + c433
+                    + T::constant(1.7000000000000004) * c470 + c496
+                    + T::constant(1.9000000000000006) * c531 + c557
+                    + T::constant(2.1000000000000005) * c594 + c620
+                    + T::constant(2.3000000000000007) * c657 + c683
+                    + T::constant(2.500000000000001) * c720 + c746
+                    + T::constant(2.700000000000001) * c783 + c809
+                    + T::constant(2.9000000000000012) * c845 + c871
+                    + T::constant(3.1000000000000014) * c909 + c935
+                    + T::constant(3.3000000000000016) * c972 + c998
+                    + T::constant(3.5000000000000018) * c1033 + c1059
+                    + T::constant(3.700000000000002) * c1095 + c1121
+                    + c1095 * T::constant(18.50000000000001);
+                let c1152: T = c9 + moves[2][0] * T::constant(0.2)
+                    + T::constant(0.10000000000000002) * c85 + c99
+                    + T::constant(0.30000000000000004) * c124 + c142
+                    + T::constant(0.5000000000000001) * c168 + c192
+                    + T::constant(0.7000000000000001) * c227 + c253
+                    + T::constant(0.9000000000000001) * c289 + c314
+                    + T::constant(1.1) * c349 + c374 + T::constant(1.3) * c407 + c433
+                    + T::constant(1.5000000000000002) * c470 + c496
+                    + T::constant(1.7000000000000004) * c531 + c557
+                    + T::constant(1.9000000000000006) * c594 + c620
+                    + T::constant(2.1000000000000005) * c657 + c683
+                    + T::constant(2.3000000000000007) * c720 + c746
+                    + T::constant(2.500000000000001) * c783 + c809
+                    + T::constant(2.700000000000001) * c845 + c871
+                    + T::constant(2.9000000000000012) * c909 + c935
+                    + T::constant(3.1000000000000014) * c972 + c998
+                    + T::constant(3.3000000000000016) * c1033 + c1059
+                    + T::constant(3.5000000000000018) * c1095 + c1121
+                    + c1095 * T::constant(17.50000000000001);
+                let c1161: T = c9 + moves[3][0] * T::constant(0.2)
+                    + T::constant(0.10000000000000002) * c124 + c142
+                    + c168 * T::constant(0.4000000000000001) + c191 * T::constant(0.4)
+                    + c227 * T::constant(0.9000000000000002)
+                    + c252 * T::constant(0.6000000000000001)
+                    + c289 * T::constant(1.6000000000000003) + c313 * T::constant(0.8)
+                    + c349 * T::constant(2.5000000000000004) + c373
+                    + c407 * T::constant(3.600000000000001) + c432 * T::constant(1.2)
+                    + c470 * T::constant(4.900000000000001) + c495 * T::constant(1.4)
+                    + c531 * T::constant(6.400000000000001)
+                    + c556 * T::constant(1.5999999999999999)
+                    + c594 * T::constant(8.100000000000001)
+                    + c619 * T::constant(1.7999999999999998)
+                    + c657 * T::constant(10.000000000000002)
+                    + c682 * T::constant(1.9999999999999998)
+                    + c720 * T::constant(12.100000000000001)
+                    + c745 * T::constant(2.1999999999999997)
+                    + c783 * T::constant(14.400000000000002) + c808 * T::constant(2.4)
+                    + c845 * T::constant(16.900000000000002) + c870 * T::constant(2.6)
+                    + c909 * T::constant(19.6) + c934 * T::constant(2.8000000000000003)
+                    + c972 * T::constant(22.5) + c997 * T::constant(3.0000000000000004)
+                    + c1033 * T::constant(25.599999999999994)
+                    + c1058 * T::constant(3.2000000000000006) + c1095 * T::constant(28.9)
+                    + c1120 * T::constant(3.400000000000001)
+                    + c1095 * T::constant(144.49999999999997);
+                qp.g[0] = c1140;
+                qp.g[1] = c1145;
+                qp.g[2] = c1152;
+                qp.g[3] = c1161;
             }
         }
-    }
-    fn increment_limits(params: &DoubleIntegratorParams<T>) -> [(T, T); 1usize] {
-        let p = params.scalars();
-        let (lo, hi): ([T; 1usize], [T; 1usize]) = (
-            [-<T as ::mpc_runtime::Real>::INFINITY],
-            [<T as ::mpc_runtime::Real>::INFINITY],
-        );
-        ::core::array::from_fn(|i| (lo[i], hi[i]))
-    }
-    fn value_and_gradient(
-        &mut self,
-        moves: &[[T; 1usize]; 4usize],
-        state: &DoubleIntegratorState<T>,
-        reference: &DoubleIntegratorReference<T>,
-        params: &DoubleIntegratorParams<T>,
-    ) -> Result<(T, [[T; 1usize]; 4usize]), ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
-        };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..20usize {
-            let (next, jac) = DoubleIntegrator::linearize(
-                &self.xbar[k],
-                &moves[k.min(3usize)],
-                &p,
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 4usize, 0usize>,
+            reference: &DoubleIntegratorReference<T>,
+            params: &DoubleIntegratorParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 1usize] = [T::constant(-1.0)];
+            let hi: [T; 1usize] = [T::constant(1.0)];
+            for j in 0..4usize {
+                for i in 0..1usize {
+                    qp.lb[j * 1usize + i] = lo[i];
+                    qp.ub[j * 1usize + i] = hi[i];
+                }
+            }
+        }
+        fn increment_limits(params: &DoubleIntegratorParams<T>) -> [(T, T); 1usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 1usize], [T; 1usize]) = (
+                [-<T as ::mpc_runtime::Real>::INFINITY],
+                [<T as ::mpc_runtime::Real>::INFINITY],
             );
-            self.jac[k] = jac;
-            let (obs, obs_jac) = DoubleIntegrator::observe(&next, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(10.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(1.0) * e * e;
-            if k == 19usize {
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
+        }
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 1usize]; 4usize],
+            state: &DoubleIntegratorState<T>,
+            reference: &DoubleIntegratorReference<T>,
+            params: &DoubleIntegratorParams<T>,
+        ) -> Result<(T, [[T; 1usize]; 4usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..20usize {
+                let (next, jac) = DoubleIntegrator::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(3usize)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = DoubleIntegrator::observe(&next, &p);
                 let e = obs[0usize] - reference.track[k][0usize];
-                cost += T::constant(50.0) * e * e;
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(1.0) * e * e;
+                if k == 19usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(50.0) * e * e;
+                }
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
             }
-            finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
-                & finite(&obs_jac);
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            self.xbar[k + 1] = next;
-        }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
-        let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
-        for k in (0..20usize).rev() {
-            let obs = &self.obs[k];
-            let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
-            dy[0usize] += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
-            dy[1usize] += T::constant(2.0) * (obs[1usize] - reference.track[k][1usize]);
-            if k == 19usize {
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+            for k in (0..20usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
                 dy[0usize]
-                    += T::constant(100.0) * (obs[0usize] - reference.track[k][0usize]);
+                    += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += T::constant(2.0) * (obs[1usize] - reference.track[k][1usize]);
+                if k == 19usize {
+                    dy[0usize]
+                        += T::constant(100.0)
+                            * (obs[0usize] - reference.track[k][0usize]);
+                }
+                let c: [[T; 2usize]; 2usize] = [
+                    [T::constant(1.0), T::constant(0.0)],
+                    [T::constant(0.0), T::constant(1.0)],
+                ];
+                for o in 0..2usize {
+                    for i in 0..2usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                let b: [[T; 1usize]; 2usize] = [
+                    [T::constant(0.005000000000000001)],
+                    [T::constant(0.1)],
+                ];
+                let m = k.min(3usize);
+                for i in 0..1usize {
+                    for r in 0..2usize {
+                        grad[m * 1usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 2usize]; 2usize] = [
+                    [T::constant(1.0), T::constant(0.1)],
+                    [T::constant(0.0), T::constant(1.0)],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..2usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
             }
-            let c: [[T; 2usize]; 2usize] = [
-                [T::constant(1.0), T::constant(0.0)],
-                [T::constant(0.0), T::constant(1.0)],
-            ];
-            for o in 0..2usize {
-                for i in 0..2usize {
-                    lambda[i] += dy[o] * c[o][i];
+            for j in 0..4usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 1usize + 0usize]
+                    += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 1usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
                 }
             }
-            let b: [[T; 1usize]; 2usize] = [
-                [T::constant(0.005000000000000001)],
-                [T::constant(0.1)],
-            ];
-            let m = k.min(3usize);
-            for i in 0..1usize {
-                for r in 0..2usize {
-                    grad[m * 1usize + i] += b[r][i] * lambda[r];
-                }
+            for j in 0..4usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
             }
-            let a: [[T; 2usize]; 2usize] = [
-                [T::constant(1.0), T::constant(0.1)],
-                [T::constant(0.0), T::constant(1.0)],
-            ];
-            lambda = ::core::array::from_fn(|i| {
-                let mut s = <T as ::mpc_runtime::Real>::ZERO;
-                for r in 0..2usize {
-                    s += a[r][i] * lambda[r];
-                }
-                s
-            });
-        }
-        for j in 0..4usize {
-            let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            grad[j * 1usize + 0usize]
-                += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
-                    + T::constant(0.0) * (moves[j][0usize] - previous);
-            if j > 0 {
-                grad[(j - 1) * 1usize + 0usize]
-                    -= T::constant(0.0) * (moves[j][0usize] - previous);
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
             }
-        }
-        for j in 0..4usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
-        }
-        if !finite(&grad) {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        Ok((
-            cost,
-            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 1usize + i])),
-        ))
-    }
-    #[inline(always)]
-    fn predict(
-        moves: &[[T; 1usize]; 4usize],
-        state: &DoubleIntegratorState<T>,
-        reference: &DoubleIntegratorReference<T>,
-        params: &DoubleIntegratorParams<T>,
-    ) -> (T, [[T; 2usize]; 20usize]) {
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut x = state.to_array();
-        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize];
-        for k in 0..20usize {
-            x = DoubleIntegrator::step(&x, &moves[k.min(3usize)], &p);
-            states[k] = x;
-            let obs = DoubleIntegrator::observed(&x, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(10.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(1.0) * e * e;
-            if k == 19usize {
-                let e = obs[0usize] - reference.track[k][0usize];
-                cost += T::constant(50.0) * e * e;
-            }
-        }
-        for j in 0..4usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
-        }
-        (cost, states)
-    }
-    fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, 4usize>> {
-        Some(&self.factor)
-    }
-    fn states(&self) -> [[T; 2usize]; 20usize] {
-        ::core::array::from_fn(|k| self.xbar[k + 1])
-    }
-}
-impl DoubleIntegrator {
-    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-    pub fn new() -> Self {
-        Self::default()
-    }
-    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing), counted in the macro (a penalty over an array for
-    /// one entry).
-    pub const GENERATED_OPERATIONS: usize = 466usize;
-    /// Arithmetic operations of one adjoint gradient with the objective (the
-    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
-    pub const GRADIENT_OPERATIONS: usize = 632usize;
-    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
-    pub const OBJECTIVE_OPERATIONS: usize = 264usize;
-    /// Whether the condensing code is unrolled over the stages (else a loop).
-    pub const UNROLLED: bool = true;
-    /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`: the moves' block.
-    #[allow(clippy::all)]
-    const FACTOR: [[f64; 4usize]; 4usize] = [
-        [0.32054410459401983f64, 0f64, 0f64, 0f64],
-        [-1.4482080674807256f64, 1.5804760054671632f64, 0f64, 0f64],
-        [-0.7110768392107998f64, -0.8608060897520485f64, 1.7575370593014121f64, 0f64],
-        [
-            -0.07255723281631524f64,
-            -0.3689224592025113f64,
-            -0.7005320530328006f64,
-            0.16604041222177188f64,
-        ],
-    ];
-    /// The slacks' diagonal of `L^-1`: per soft side, its stages and their value.
-    const SLACK_FACTOR: &[(usize, f64)] = &[];
-}
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for DoubleIntegrator<T> {
-    fn default() -> Self {
-        Self {
-            solver: ::mpc_runtime::__private::Solver::new(
-                DoubleIntegratorKernels::default(),
-            ),
-        }
-    }
-}
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
-    /// Forgets the previous solution: the next solve starts cold, from zero moves.
-    pub fn reset(&mut self) {
-        self.solver.reset();
-    }
-    /// The moves of the last successful solve.
-    pub fn moves(&self) -> [DoubleIntegratorInput<T>; 4usize] {
-        self.solver.moves().map(DoubleIntegratorInput::from_array)
-    }
-    ///The moves the next solve would start from (a linear model's solve does not use them): the last answer's, or what [`Self::set_moves`] set.
-    pub fn start_moves(&self) -> [DoubleIntegratorInput<T>; 4usize] {
-        self.solver.start_moves().map(DoubleIntegratorInput::from_array)
-    }
-    ///Sets the moves the next solve starts from (a linear model's solve does not use them).
-    pub fn set_moves(&mut self, moves: &[DoubleIntegratorInput<T>; 4usize]) {
-        self.solver.set_start(moves.map(|m| m.to_array()));
-    }
-    /// The QP of the last linearisation (the tests compare it with the witness's); after
-    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
-    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 4usize, 0usize> {
-        self.solver.qp()
-    }
-    /// The QP a solve would build at `moves`: the model linearised and condensed along
-    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
-    /// at the iterate before its answer when it stopped on the gradient alone).
-    /// Changes the linearisation, not the moves or the warm start.
-    pub fn qp_at(
-        &mut self,
-        state: &DoubleIntegratorState<T>,
-        moves: &[[T; 1usize]; 4usize],
-        reference: &DoubleIntegratorReference<T>,
-        params: &DoubleIntegratorParams<T>,
-    ) -> Result<
-        &::mpc_runtime::qp::QpProblem<T, 4usize, 0usize>,
-        ::mpc_runtime::mpc::SolveError,
-    > {
-        self.solver.qp_at(moves, state, reference, params)
-    }
-    /// The objective of `moves` from `state`: the cost of the declared problem with
-    /// the model simulated, the soft bounds' slacks at their smallest (the
-    /// violations), and the penalties summed over their arrays' entries.
-    pub fn objective(
-        state: &DoubleIntegratorState<T>,
-        moves: &[[T; 1usize]; 4usize],
-        reference: &DoubleIntegratorReference<T>,
-        params: &DoubleIntegratorParams<T>,
-    ) -> T {
-        <DoubleIntegratorKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            1usize,
-            4usize,
-            4usize,
-            0usize,
-        >>::predict(moves, state, reference, params)
-            .0
-    }
-    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
-    /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack), by the adjoint: one pass simulating `moves` with
-    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
-    /// gradient back. Overwrites the controller's linearisation (not its moves).
-    pub fn objective_gradient(
-        &mut self,
-        state: &DoubleIntegratorState<T>,
-        moves: &[[T; 1usize]; 4usize],
-        reference: &DoubleIntegratorReference<T>,
-        params: &DoubleIntegratorParams<T>,
-    ) -> Result<[T; 4usize], ::mpc_runtime::mpc::SolveError> {
-        <DoubleIntegratorKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            1usize,
-            4usize,
-            4usize,
-            0usize,
-        >>::check(state, reference, params)?;
-        let (_, grad) = <DoubleIntegratorKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            1usize,
-            4usize,
-            4usize,
-            0usize,
-        >>::value_and_gradient(
-            &mut self.solver.kernels,
-            moves,
-            state,
-            reference,
-            params,
-        )?;
-        let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
-        flat.copy_from_slice(grad.as_flattened());
-        Ok(flat)
-    }
-    ///Solves one step: solves the QP of the linear model exactly. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    pub fn solve(
-        &mut self,
-        state: &DoubleIntegratorState<T>,
-        reference: &DoubleIntegratorReference<T>,
-        params: &DoubleIntegratorParams<T>,
-    ) -> Result<DoubleIntegratorStep<T>, ::mpc_runtime::mpc::SolveError> {
-        self.solver
-            .solve_once(::mpc_runtime::mpc::WarmStart::Shift, state, reference, params)
-            .map(::mpc_runtime::__private::step)
-    }
-}
-#[allow(clippy::identity_op)]
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ::mpc_runtime::mpc::Controller<T>
-for DoubleIntegrator<T> {
-    fn solve_flat(
-        &mut self,
-        a: &::mpc_runtime::mpc::Arguments<'_, T>,
-        decision: &mut [T],
-    ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
-        let lengths = [
-            (a.state.len(), 2usize),
-            (a.track.len(), 40usize),
-            (a.input_reference.len(), 1usize),
-            (a.previous_input.len(), 1usize),
-            (a.params.len(), 0usize),
-            (decision.len(), 4usize),
-        ];
-        if lengths.iter().any(|(got, want)| got != want) {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        let reference = DoubleIntegratorReference {
-            track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
-                a.track[k * 2usize + c]
-            })),
-            input: DoubleIntegratorInput::from_array(
-                ::core::array::from_fn(|i| a.input_reference[i]),
-            ),
-            previous_input: DoubleIntegratorInput::from_array(
-                ::core::array::from_fn(|i| a.previous_input[i]),
-            ),
-        };
-        let state = DoubleIntegratorState::from_array(
-            ::core::array::from_fn(|i| a.state[i]),
-        );
-        let params = DoubleIntegratorParams::from_scalars(
-            ::core::array::from_fn(|i| a.params[i]),
-        );
-        if !a.arrays.is_empty() {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        let step = self.solve(&state, &reference, &params)?;
-        for (j, m) in step.moves.iter().enumerate() {
-            for (i, v) in m.to_array().iter().enumerate() {
-                decision[j * 1usize + i] = *v;
-            }
-        }
-        for (s, v) in step.slacks.iter().enumerate() {
-            decision[4usize + s] = *v;
-        }
-        Ok(::mpc_runtime::mpc::Outcome {
-            status: step.status,
-            iterations: step.iterations,
-            qp_iterations: step.qp_iterations,
-            kkt_residual: step.kkt_residual,
-            objective: step.objective,
-            step_length: step.step_length,
-        })
-    }
-    fn set_moves_flat(
-        &mut self,
-        moves: &[T],
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
-        if moves.len() != 4usize {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        self.solver
-            .set_start(
+            Ok((
+                cost,
                 ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
-                    moves[j * 1usize + i]
+                    grad[j * 1usize + i]
                 })),
+            ))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 1usize]; 4usize],
+            state: &DoubleIntegratorState<T>,
+            reference: &DoubleIntegratorReference<T>,
+            params: &DoubleIntegratorParams<T>,
+        ) -> (T, [[T; 2usize]; 20usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize];
+            for k in 0..20usize {
+                x = DoubleIntegrator::step(&x, &moves[k.min(3usize)], &p);
+                states[k] = x;
+                let obs = DoubleIntegrator::observed(&x, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(1.0) * e * e;
+                if k == 19usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(50.0) * e * e;
+                }
+            }
+            for j in 0..4usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
+            }
+            (cost, states)
+        }
+        fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, 4usize>> {
+            Some(&self.factor)
+        }
+        fn states(&self) -> [[T; 2usize]; 20usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl DoubleIntegrator {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 466usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 632usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 264usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = true;
+        /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`: the moves' block.
+        const FACTOR: [[f64; 4usize]; 4usize] = [
+            [0.32054410459401983f64, 0f64, 0f64, 0f64],
+            [-1.4482080674807256f64, 1.5804760054671632f64, 0f64, 0f64],
+            [
+                -0.7110768392107998f64,
+                -0.8608060897520485f64,
+                1.7575370593014121f64,
+                0f64,
+            ],
+            [
+                -0.07255723281631524f64,
+                -0.3689224592025113f64,
+                -0.7005320530328006f64,
+                0.16604041222177188f64,
+            ],
+        ];
+        /// The slacks' diagonal of `L^-1`: per soft side, its stages and their value.
+        const SLACK_FACTOR: &[(usize, f64)] = &[];
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for DoubleIntegrator<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private::Solver::new(
+                    DoubleIntegratorKernels::default(),
+                ),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [DoubleIntegratorInput<T>; 4usize] {
+            self.solver.moves().map(DoubleIntegratorInput::from_array)
+        }
+        ///The moves the next solve would start from (a linear model's solve does not use them): the last answer's, or what [`Self::set_moves`] set.
+        pub fn start_moves(&self) -> [DoubleIntegratorInput<T>; 4usize] {
+            self.solver.start_moves().map(DoubleIntegratorInput::from_array)
+        }
+        ///Sets the moves the next solve starts from (a linear model's solve does not use them).
+        pub fn set_moves(&mut self, moves: &[DoubleIntegratorInput<T>; 4usize]) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 4usize, 0usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &DoubleIntegratorState<T>,
+            moves: &[[T; 1usize]; 4usize],
+            reference: &DoubleIntegratorReference<T>,
+            params: &DoubleIntegratorParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 4usize, 0usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &DoubleIntegratorState<T>,
+            moves: &[[T; 1usize]; 4usize],
+            reference: &DoubleIntegratorReference<T>,
+            params: &DoubleIntegratorParams<T>,
+        ) -> T {
+            <DoubleIntegratorKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                1usize,
+                4usize,
+                4usize,
+                0usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &DoubleIntegratorState<T>,
+            moves: &[[T; 1usize]; 4usize],
+            reference: &DoubleIntegratorReference<T>,
+            params: &DoubleIntegratorParams<T>,
+        ) -> Result<[T; 4usize], ::mpc_runtime::mpc::SolveError> {
+            <DoubleIntegratorKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                1usize,
+                4usize,
+                4usize,
+                0usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <DoubleIntegratorKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                1usize,
+                4usize,
+                4usize,
+                0usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        ///Solves one step: solves the QP of the linear model exactly. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &DoubleIntegratorState<T>,
+            reference: &DoubleIntegratorReference<T>,
+            params: &DoubleIntegratorParams<T>,
+        ) -> Result<DoubleIntegratorStep<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_once(
+                    ::mpc_runtime::mpc::WarmStart::Shift,
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for DoubleIntegrator<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 2usize),
+                (a.track.len(), 40usize),
+                (a.input_reference.len(), 1usize),
+                (a.previous_input.len(), 1usize),
+                (a.params.len(), 0usize),
+                (decision.len(), 4usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = DoubleIntegratorReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 2usize + c]
+                })),
+                input: DoubleIntegratorInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: DoubleIntegratorInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = DoubleIntegratorState::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
             );
-        Ok(())
+            let params = DoubleIntegratorParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 1usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[4usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 4usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 1usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn reset(&mut self) {
+            DoubleIntegrator::reset(self)
+        }
     }
-    fn reset(&mut self) {
-        DoubleIntegrator::reset(self)
-    }
-}
+};

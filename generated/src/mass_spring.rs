@@ -21,95 +21,24 @@ pub struct MassSpring<T = f64> {
 ///The states of [`MassSpring`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct MassSpringState<S = f64> {
-    #[allow(missing_docs)]
+    ///State `x`.
     pub x: S,
-    #[allow(missing_docs)]
+    ///State `v`.
     pub v: S,
-}
-impl<S: Copy> MassSpringState<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 2usize] {
-        [self.x, self.v]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 2usize]) -> Self {
-        Self {
-            x: values[0usize],
-            v: values[1usize],
-        }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for MassSpringState<S> {
-    fn to_array(&self) -> [S; 2usize] {
-        MassSpringState::to_array(self)
-    }
-    fn from_array(values: [S; 2usize]) -> Self {
-        MassSpringState::from_array(values)
-    }
 }
 ///The inputs of [`MassSpring`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct MassSpringInput<S = f64> {
-    #[allow(missing_docs)]
+    ///Input `f`.
     pub f: S,
-}
-impl<S: Copy> MassSpringInput<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 1usize] {
-        [self.f]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 1usize]) -> Self {
-        Self { f: values[0usize] }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 1usize> for MassSpringInput<S> {
-    fn to_array(&self) -> [S; 1usize] {
-        MassSpringInput::to_array(self)
-    }
-    fn from_array(values: [S; 1usize]) -> Self {
-        MassSpringInput::from_array(values)
-    }
 }
 ///The run-time parameters of [`MassSpring`], given at each solve.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MassSpringParams<S = f64> {
-    #[allow(missing_docs)]
+    ///Run-time parameter `f_max`.
     pub f_max: S,
-    #[allow(missing_docs)]
+    ///Run-time parameter `v_max`.
     pub v_max: S,
-}
-impl<S: Copy + Default> Default for MassSpringParams<S> {
-    fn default() -> Self {
-        Self {
-            f_max: S::default(),
-            v_max: S::default(),
-        }
-    }
-}
-impl<S: Copy> MassSpringParams<S> {
-    /// The scalar parameters in declaration order.
-    pub fn scalars(&self) -> [S; 2usize] {
-        [self.f_max, self.v_max]
-    }
-}
-impl<S: Copy + Default> MassSpringParams<S> {
-    /// Parameters with these scalars (in declaration order) and empty arrays.
-    #[allow(unused_variables)]
-    pub fn from_scalars(values: [S; 2usize]) -> Self {
-        Self {
-            f_max: values[0usize],
-            v_max: values[1usize],
-        }
-    }
-}
-impl<S: ::mpc_runtime::Real> MassSpringParams<S> {
-    /// Whether every scalar and every entry in use is finite.
-    pub fn is_finite(&self) -> bool {
-        self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
-    }
 }
 ///What [`MassSpring`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..15`), over the columns `[x]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -121,24 +50,6 @@ pub struct MassSpringReference<S = f64> {
     /// The input applied before this step: the increments' starting point.
     pub previous_input: MassSpringInput<S>,
 }
-impl<S: Copy + Default> Default for MassSpringReference<S> {
-    fn default() -> Self {
-        Self {
-            track: [[S::default(); 1usize]; 15usize],
-            input: Default::default(),
-            previous_input: Default::default(),
-        }
-    }
-}
-impl<S: Copy + Default> MassSpringReference<S> {
-    /// The same reference row at every stage.
-    pub fn constant(row: [S; 1usize]) -> Self {
-        Self {
-            track: [row; 15usize],
-            ..Default::default()
-        }
-    }
-}
 ///The answer of [`MassSpring::solve`].
 pub type MassSpringStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
@@ -147,182 +58,6 @@ pub type MassSpringStep<T = f64> = ::mpc_runtime::mpc::Step<
     3usize,
     45usize,
 >;
-impl MassSpring {
-    /// Number of states.
-    pub const STATES: usize = 2usize;
-    /// Number of inputs.
-    pub const INPUTS: usize = 1usize;
-    /// Number of scalar run-time parameters.
-    pub const PARAMS: usize = 2usize;
-    /// Prediction horizon `Np`.
-    pub const HORIZON: usize = 15usize;
-    /// Control moves `Nc` (the last one held to `Np`).
-    pub const MOVES: usize = 3usize;
-    /// Columns of the reference window.
-    pub const REFERENCE: usize = 1usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 1usize;
-    /// Slack variables (one per soft bound, side and stage).
-    pub const SLACKS: usize = 45usize;
-    /// Variables of the condensed QP: the moves, then the slacks.
-    pub const QP_VARIABLES: usize = 48usize;
-    /// General rows of the condensed QP: the soft rows, then the increment rows.
-    pub const QP_ROWS: usize = 45usize;
-    ///The declared continuous dynamics: `x' = f(x, u, p)`.
-    #[allow(unused_variables, clippy::all)]
-    pub fn dynamics<S: ::mpc_runtime::Scalar>(
-        x: &[S; 2usize],
-        u: &[S; 1usize],
-        p: &[S; 2usize],
-    ) -> [S; 2usize] {
-        let t1: S = x[1];
-        let t10: S = u[0] - x[0] * S::constant(2.0) - t1 * S::constant(0.4);
-        [t1, t10]
-    }
-    /// The discrete model over one sample: the declared dynamics, discretised.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn step<S: ::mpc_runtime::Scalar>(
-        x: &[S; 2usize],
-        u: &[S; 1usize],
-        p: &[S; 2usize],
-    ) -> [S; 2usize] {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        let t2: S = u[0];
-        let t14: S = t0 + t1 * S::constant(0.025);
-        let t16: S = t1
-            + (t2 - t0 * S::constant(2.0) - t1 * S::constant(0.4)) * S::constant(0.025);
-        let t22: S = t14 + S::constant(0.025) * t16;
-        let t24: S = t16
-            + S::constant(0.025)
-                * (t2 - S::constant(2.0) * t14 - S::constant(0.4) * t16);
-        [t22, t24]
-    }
-    /// The declared outputs.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn outputs<S: ::mpc_runtime::Scalar>(
-        x: &[S; 2usize],
-        p: &[S; 2usize],
-    ) -> [S; 1usize] {
-        let t6: S = x[0] * S::constant(2.0);
-        [t6]
-    }
-    ///The step and its Jacobian's 0 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn linearize<S: ::mpc_runtime::Scalar>(
-        x: &[S; 2usize],
-        u: &[S; 1usize],
-        p: &[S; 2usize],
-    ) -> ([S; 2usize], [S; 0usize]) {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        let t2: S = u[0];
-        let t14: S = t0 + t1 * S::constant(0.025);
-        let t16: S = t1
-            + (t2 - t0 * S::constant(2.0) - t1 * S::constant(0.4)) * S::constant(0.025);
-        let t22: S = t14 + S::constant(0.025) * t16;
-        let t24: S = t16
-            + S::constant(0.025)
-                * (t2 - S::constant(2.0) * t14 - S::constant(0.4) * t16);
-        ([t22, t24], [])
-    }
-    ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn observe<S: ::mpc_runtime::Scalar>(
-        x: &[S; 2usize],
-        p: &[S; 2usize],
-    ) -> ([S; 3usize], [S; 0usize]) {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        let t6: S = t0 * S::constant(2.0);
-        ([t0, t1, t6], [])
-    }
-    /// The observed quantities alone (what the objective needs).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn observed<S: ::mpc_runtime::Scalar>(
-        x: &[S; 2usize],
-        p: &[S; 2usize],
-    ) -> [S; 3usize] {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        let t6: S = t0 * S::constant(2.0);
-        [t0, t1, t6]
-    }
-}
-impl<T> ::mpc_runtime::mpc::Model for MassSpring<T> {
-    const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
-        name: "MassSpring",
-        states: &["x", "v"],
-        inputs: &["f"],
-        params: &["f_max", "v_max"],
-        outputs: &["spring"],
-        prediction: 15usize,
-        control: 3usize,
-        reference: &[::mpc_runtime::mpc::Quantity::State(0usize)],
-        track: &[(::mpc_runtime::mpc::Quantity::State(0usize), 10f64)],
-        terminal: &[],
-        input_weight: &[0.05f64],
-        input_rate_weight: &[0.01f64],
-        bounds: &[
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
-                lower: ::mpc_runtime::mpc::Limit::Runtime {
-                    index: 0usize,
-                    negated: true,
-                },
-                upper: ::mpc_runtime::mpc::Limit::Runtime {
-                    index: 0usize,
-                    negated: false,
-                },
-                soft: None,
-            },
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::State(1usize),
-                lower: ::mpc_runtime::mpc::Limit::Runtime {
-                    index: 1usize,
-                    negated: true,
-                },
-                upper: ::mpc_runtime::mpc::Limit::Runtime {
-                    index: 1usize,
-                    negated: false,
-                },
-                soft: Some(100f64),
-            },
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::Output(0usize),
-                lower: ::mpc_runtime::mpc::Limit::None,
-                upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
-                soft: Some(50f64),
-            },
-        ],
-        penalties: &[],
-        arrays: &[],
-        mode: ::mpc_runtime::mpc::Mode::Qp,
-        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
-    };
-    fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
-        let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
-        let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
-        let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
-        next.copy_from_slice(&MassSpring::step(&x, &u, &p));
-    }
-    fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
-        let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
-        y.copy_from_slice(&MassSpring::outputs(&x, &p));
-    }
-    #[allow(unused_variables)]
-    fn penalty<S: ::mpc_runtime::Scalar>(j: usize, x: &[S], p: &[S], entry: &[S]) -> S {
-        let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
-        panic!("{} has no penalty {j}", "MassSpring")
-    }
-}
 ///The kernels of [`MassSpring`]'s problem and their workspace.
 #[derive(Clone, Debug)]
 struct MassSpringKernels<T> {
@@ -333,913 +68,1194 @@ struct MassSpringKernels<T> {
     offset: [T; 45usize],
     factor: ::mpc_runtime::qp::QpFactor<T, 48usize>,
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for MassSpringKernels<T> {
-    fn default() -> Self {
-        Self {
-            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 16usize],
-            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
-            obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
-            offset: [<T as ::mpc_runtime::Real>::ZERO; 45usize],
-            factor: ::mpc_runtime::__private::block_factor(
-                &MassSpring::FACTOR,
-                MassSpring::SLACK_FACTOR,
-            ),
-        }
-    }
-}
 #[allow(clippy::all, unused_variables, unused_mut)]
-impl<
-    T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-> ::mpc_runtime::__private::Kernels<T, 1usize, 3usize, 48usize, 45usize>
-for MassSpringKernels<T> {
-    type State = MassSpringState<T>;
-    type Reference = MassSpringReference<T>;
-    type Params = MassSpringParams<T>;
-    type States = [[T; 2usize]; 15usize];
-    const LINEARIZATION_OPERATIONS: usize = MassSpring::GENERATED_OPERATIONS;
-    const GRADIENT_OPERATIONS: usize = MassSpring::GRADIENT_OPERATIONS;
-    const OBJECTIVE_OPERATIONS: usize = MassSpring::OBJECTIVE_OPERATIONS;
-    fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 48usize, 45usize>) {
-        qp.h[0][0] = T::constant(0.2299894135427755);
-        qp.h[1][0] = T::constant(0.062429584842613246);
-        qp.h[0][1] = T::constant(0.062429584842613246);
-        qp.h[1][1] = T::constant(0.21589561686645614);
-        qp.h[2][0] = T::constant(0.3984884625558537);
-        qp.h[0][2] = T::constant(0.3984884625558537);
-        qp.h[2][1] = T::constant(0.3532571117088281);
-        qp.h[1][2] = T::constant(0.3532571117088281);
-        qp.h[2][2] = T::constant(2.156340594777892);
-        qp.a[0 + 0][0] = T::constant(0.04975);
-        qp.a[0 + 0][1] = T::constant(0.0);
-        qp.a[0 + 0][2] = T::constant(0.0);
-        qp.a[15 + 0][0] = T::constant(0.04975);
-        qp.a[15 + 0][1] = T::constant(0.0);
-        qp.a[15 + 0][2] = T::constant(0.0);
-        qp.a[30 + 0][0] = T::constant(0.0012500000000000002);
-        qp.a[30 + 0][1] = T::constant(0.0);
-        qp.a[30 + 0][2] = T::constant(0.0);
-        qp.a[0 + 1][0] = T::constant(0.0486356);
-        qp.a[0 + 1][1] = T::constant(0.04975);
-        qp.a[0 + 1][2] = T::constant(0.0);
-        qp.a[15 + 1][0] = T::constant(0.0486356);
-        qp.a[15 + 1][1] = T::constant(0.04975);
-        qp.a[15 + 1][2] = T::constant(0.0);
-        qp.a[30 + 1][0] = T::constant(0.006198562500000001);
-        qp.a[30 + 1][1] = T::constant(0.0012500000000000002);
-        qp.a[30 + 1][2] = T::constant(0.0);
-        qp.a[0 + 2][0] = T::constant(0.047298578575625);
-        qp.a[0 + 2][1] = T::constant(0.0486356);
-        qp.a[0 + 2][2] = T::constant(0.04975);
-        qp.a[15 + 2][0] = T::constant(0.047298578575625);
-        qp.a[15 + 2][1] = T::constant(0.0486356);
-        qp.a[15 + 2][2] = T::constant(0.04975);
-        qp.a[30 + 2][0] = T::constant(0.011030056496875003);
-        qp.a[30 + 2][1] = T::constant(0.006198562500000001);
-        qp.a[30 + 2][2] = T::constant(0.0012500000000000002);
-        qp.a[0 + 3][0] = T::constant(0.045749468328031);
-        qp.a[0 + 3][1] = T::constant(0.047298578575625);
-        qp.a[0 + 3][2] = T::constant(0.0983856);
-        qp.a[15 + 3][0] = T::constant(0.045749468328031);
-        qp.a[15 + 3][1] = T::constant(0.047298578575625);
-        qp.a[15 + 3][2] = T::constant(0.0983856);
-        qp.a[30 + 3][0] = T::constant(0.015722477494528597);
-        qp.a[30 + 3][1] = T::constant(0.011030056496875003);
-        qp.a[30 + 3][2] = T::constant(0.007448562500000001);
-        qp.a[0 + 4][0] = T::constant(0.04399967381754035);
-        qp.a[0 + 4][1] = T::constant(0.045749468328031);
-        qp.a[0 + 4][2] = T::constant(0.145684178575625);
-        qp.a[15 + 4][0] = T::constant(0.04399967381754035);
-        qp.a[15 + 4][1] = T::constant(0.045749468328031);
-        qp.a[15 + 4][2] = T::constant(0.145684178575625);
-        qp.a[30 + 4][0] = T::constant(0.02025489649629952);
-        qp.a[30 + 4][1] = T::constant(0.015722477494528597);
-        qp.a[30 + 4][2] = T::constant(0.018478618996875005);
-        qp.a[0 + 5][0] = T::constant(0.042061399615608466);
-        qp.a[0 + 5][1] = T::constant(0.04399967381754035);
-        qp.a[0 + 5][2] = T::constant(0.191433646903656);
-        qp.a[15 + 5][0] = T::constant(0.042061399615608466);
-        qp.a[15 + 5][1] = T::constant(0.04399967381754035);
-        qp.a[15 + 5][2] = T::constant(0.191433646903656);
-        qp.a[30 + 5][0] = T::constant(0.024607545420524412);
-        qp.a[30 + 5][1] = T::constant(0.02025489649629952);
-        qp.a[30 + 5][2] = T::constant(0.0342010964914036);
-        qp.a[0 + 6][0] = T::constant(0.039947575629067256);
-        qp.a[0 + 6][1] = T::constant(0.042061399615608466);
-        qp.a[0 + 6][2] = T::constant(0.23543332072119638);
-        qp.a[15 + 6][0] = T::constant(0.039947575629067256);
-        qp.a[15 + 6][1] = T::constant(0.042061399615608466);
-        qp.a[15 + 6][2] = T::constant(0.23543332072119638);
-        qp.a[30 + 6][0] = T::constant(0.0287618952505018);
-        qp.a[30 + 6][1] = T::constant(0.024607545420524412);
-        qp.a[30 + 6][2] = T::constant(0.05445599298770312);
-        qp.a[0 + 7][0] = T::constant(0.03767178011580002);
-        qp.a[0 + 7][1] = T::constant(0.039947575629067256);
-        qp.a[0 + 7][2] = T::constant(0.27749472033680483);
-        qp.a[15 + 7][0] = T::constant(0.03767178011580002);
-        qp.a[15 + 7][1] = T::constant(0.039947575629067256);
-        qp.a[15 + 7][2] = T::constant(0.27749472033680483);
-        qp.a[30 + 7][0] = T::constant(0.032700726656530864);
-        qp.a[30 + 7][1] = T::constant(0.0287618952505018);
-        qp.a[30 + 7][2] = T::constant(0.07906353840822754);
-        qp.a[0 + 8][0] = T::constant(0.03524816081518844);
-        qp.a[0 + 8][1] = T::constant(0.03767178011580002);
-        qp.a[0 + 8][2] = T::constant(0.31744229596587215);
-        qp.a[15 + 8][0] = T::constant(0.03524816081518844);
-        qp.a[15 + 8][1] = T::constant(0.03767178011580002);
-        qp.a[15 + 8][2] = T::constant(0.31744229596587215);
-        qp.a[30 + 8][0] = T::constant(0.0364081928697323);
-        qp.a[30 + 8][1] = T::constant(0.032700726656530864);
-        qp.a[30 + 8][2] = T::constant(0.10782543365872933);
-        qp.a[0 + 9][0] = T::constant(0.032691354618678024);
-        qp.a[0 + 9][1] = T::constant(0.03524816081518844);
-        qp.a[0 + 9][2] = T::constant(0.35511407608167217);
-        qp.a[15 + 9][0] = T::constant(0.032691354618678024);
-        qp.a[15 + 9][1] = T::constant(0.03524816081518844);
-        qp.a[15 + 9][2] = T::constant(0.35511407608167217);
-        qp.a[30 + 9][0] = T::constant(0.039869874629756386);
-        qp.a[30 + 9][1] = T::constant(0.0364081928697323);
-        qp.a[30 + 9][2] = T::constant(0.1405261603152602);
-        qp.a[0 + 10][0] = T::constant(0.0300164062056626);
-        qp.a[0 + 10][1] = T::constant(0.032691354618678024);
-        qp.a[0 + 10][2] = T::constant(0.3903622368968606);
-        qp.a[15 + 10][0] = T::constant(0.0300164062056626);
-        qp.a[15 + 10][1] = T::constant(0.032691354618678024);
-        qp.a[15 + 10][2] = T::constant(0.3903622368968606);
-        qp.a[30 + 10][0] = T::constant(0.04307282707102766);
-        qp.a[30 + 10][1] = T::constant(0.039869874629756386);
-        qp.a[30 + 10][2] = T::constant(0.1769343531849925);
-        qp.a[0 + 11][0] = T::constant(0.02723868606762921);
-        qp.a[0 + 11][1] = T::constant(0.0300164062056626);
-        qp.a[0 + 11][2] = T::constant(0.4230535915155387);
-        qp.a[15 + 11][0] = T::constant(0.02723868606762921);
-        qp.a[15 + 11][1] = T::constant(0.0300164062056626);
-        qp.a[15 + 11][2] = T::constant(0.4230535915155387);
-        qp.a[30 + 11][0] = T::constant(0.0460056184546523);
-        qp.a[30 + 11][1] = T::constant(0.04307282707102766);
-        qp.a[30 + 11][2] = T::constant(0.2168042278147489);
-        qp.a[0 + 12][0] = T::constant(0.0243738083391799);
-        qp.a[0 + 12][1] = T::constant(0.02723868606762921);
-        qp.a[0 + 12][2] = T::constant(0.4530699977212013);
-        qp.a[15 + 12][0] = T::constant(0.0243738083391799);
-        qp.a[15 + 12][1] = T::constant(0.02723868606762921);
-        qp.a[15 + 12][2] = T::constant(0.4530699977212013);
-        qp.a[30 + 12][0] = T::constant(0.04865836069531309);
-        qp.a[30 + 12][1] = T::constant(0.0460056184546523);
-        qp.a[30 + 12][2] = T::constant(0.25987705488577656);
-        qp.a[0 + 13][0] = T::constant(0.02143754884821442);
-        qp.a[0 + 13][1] = T::constant(0.0243738083391799);
-        qp.a[0 + 13][2] = T::constant(0.48030868378883057);
-        qp.a[15 + 13][0] = T::constant(0.02143754884821442);
-        qp.a[15 + 13][1] = T::constant(0.0243738083391799);
-        qp.a[15 + 13][2] = T::constant(0.48030868378883057);
-        qp.a[30 + 13][0] = T::constant(0.05102273167419235);
-        qp.a[30 + 13][1] = T::constant(0.04865836069531309);
-        qp.a[30 + 13][2] = T::constant(0.30588267334042885);
-        qp.a[0 + 14][0] = T::constant(0.018445763789283615);
-        qp.a[0 + 14][1] = T::constant(0.02143754884821442);
-        qp.a[0 + 14][2] = T::constant(0.5046824921280104);
-        qp.a[15 + 14][0] = T::constant(0.018445763789283615);
-        qp.a[15 + 14][1] = T::constant(0.02143754884821442);
-        qp.a[15 + 14][2] = T::constant(0.5046824921280104);
-        qp.a[30 + 14][0] = T::constant(0.05309198936999694);
-        qp.a[30 + 14][1] = T::constant(0.05102273167419235);
-        qp.a[30 + 14][2] = T::constant(0.35454103403574194);
-        for k in 0..15usize {
-            let (v, r) = (3usize + 0usize + k, 0usize + k);
-            qp.h[v][v] = T::constant(2.0);
-            qp.g[v] = T::constant(100.0);
-            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            qp.a[r][v] = T::constant(1.0);
+const _: () = {
+    impl<S: Copy> MassSpringState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 2usize] {
+            [self.x, self.v]
         }
-        for k in 0..15usize {
-            let (v, r) = (3usize + 15usize + k, 15usize + k);
-            qp.h[v][v] = T::constant(2.0);
-            qp.g[v] = T::constant(100.0);
-            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            qp.a[r][v] = T::constant(-1.0);
-        }
-        for k in 0..15usize {
-            let (v, r) = (3usize + 30usize + k, 30usize + k);
-            qp.h[v][v] = T::constant(1.0);
-            qp.g[v] = T::constant(50.0);
-            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            qp.a[r][v] = T::constant(-1.0);
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 2usize]) -> Self {
+            Self {
+                x: values[0usize],
+                v: values[1usize],
+            }
         }
     }
-    fn check(
-        state: &MassSpringState<T>,
-        reference: &MassSpringReference<T>,
-        params: &MassSpringParams<T>,
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
-        use ::mpc_runtime::mpc::{Argument, SolveError};
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
-        if !finite(&state.to_array()) {
-            return Err(SolveError::NonFinite(Argument::State));
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for MassSpringState<S> {
+        fn to_array(&self) -> [S; 2usize] {
+            MassSpringState::to_array(self)
         }
-        if !reference.track.iter().all(|r| finite(r))
-            || !finite(&reference.input.to_array())
-        {
-            return Err(SolveError::NonFinite(Argument::Reference));
+        fn from_array(values: [S; 2usize]) -> Self {
+            MassSpringState::from_array(values)
         }
-        if !finite(&reference.previous_input.to_array()) {
-            return Err(SolveError::NonFinite(Argument::PreviousInput));
-        }
-        if !params.is_finite() {
-            return Err(SolveError::NonFinite(Argument::Params));
-        }
-        Ok(())
     }
-    #[inline(always)]
-    fn linearize(
-        &mut self,
-        moves: &[[T; 1usize]; 3usize],
-        state: &MassSpringState<T>,
-        reference: &MassSpringReference<T>,
-        params: &MassSpringParams<T>,
-    ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+    impl<S: Copy> MassSpringInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 1usize] {
+            [self.f]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 1usize]) -> Self {
+            Self { f: values[0usize] }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 1usize> for MassSpringInput<S> {
+        fn to_array(&self) -> [S; 1usize] {
+            MassSpringInput::to_array(self)
+        }
+        fn from_array(values: [S; 1usize]) -> Self {
+            MassSpringInput::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for MassSpringParams<S> {
+        fn default() -> Self {
+            Self {
+                f_max: S::default(),
+                v_max: S::default(),
+            }
+        }
+    }
+    impl<S: Copy> MassSpringParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 2usize] {
+            [self.f_max, self.v_max]
+        }
+    }
+    impl<S: Copy + Default> MassSpringParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 2usize]) -> Self {
+            Self {
+                f_max: values[0usize],
+                v_max: values[1usize],
+            }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> MassSpringParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for MassSpringReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 1usize]; 15usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> MassSpringReference<S> {
+        /// The same reference row at every stage.
+        pub fn constant(row: [S; 1usize]) -> Self {
+            Self {
+                track: [row; 15usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl MassSpring {
+        /// Number of states.
+        pub const STATES: usize = 2usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 1usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 2usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 15usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 3usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 1usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 1usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 45usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 48usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 45usize;
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 2usize],
+        ) -> [S; 2usize] {
+            let t1: S = x[1];
+            let t10: S = u[0] - x[0] * S::constant(2.0) - t1 * S::constant(0.4);
+            [t1, t10]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 2usize],
+        ) -> [S; 2usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = u[0];
+            let t14: S = t0 + t1 * S::constant(0.025);
+            let t16: S = t1
+                + (t2 - t0 * S::constant(2.0) - t1 * S::constant(0.4))
+                    * S::constant(0.025);
+            let t22: S = t14 + S::constant(0.025) * t16;
+            let t24: S = t16
+                + S::constant(0.025)
+                    * (t2 - S::constant(2.0) * t14 - S::constant(0.4) * t16);
+            [t22, t24]
+        }
+        /// The declared outputs.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            p: &[S; 2usize],
+        ) -> [S; 1usize] {
+            let t6: S = x[0] * S::constant(2.0);
+            [t6]
+        }
+        ///The step and its Jacobian's 0 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 2usize],
+        ) -> ([S; 2usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = u[0];
+            let t14: S = t0 + t1 * S::constant(0.025);
+            let t16: S = t1
+                + (t2 - t0 * S::constant(2.0) - t1 * S::constant(0.4))
+                    * S::constant(0.025);
+            let t22: S = t14 + S::constant(0.025) * t16;
+            let t24: S = t16
+                + S::constant(0.025)
+                    * (t2 - S::constant(2.0) * t14 - S::constant(0.4) * t16);
+            ([t22, t24], [])
+        }
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            p: &[S; 2usize],
+        ) -> ([S; 3usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t6: S = t0 * S::constant(2.0);
+            ([t0, t1, t6], [])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            p: &[S; 2usize],
+        ) -> [S; 3usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t6: S = t0 * S::constant(2.0);
+            [t0, t1, t6]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for MassSpring<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "MassSpring",
+            states: &["x", "v"],
+            inputs: &["f"],
+            params: &["f_max", "v_max"],
+            outputs: &["spring"],
+            prediction: 15usize,
+            control: 3usize,
+            reference: &[::mpc_runtime::mpc::Quantity::State(0usize)],
+            track: &[(::mpc_runtime::mpc::Quantity::State(0usize), 10f64)],
+            terminal: &[],
+            input_weight: &[0.05f64],
+            input_rate_weight: &[0.01f64],
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Runtime {
+                        index: 0usize,
+                        negated: true,
+                    },
+                    upper: ::mpc_runtime::mpc::Limit::Runtime {
+                        index: 0usize,
+                        negated: false,
+                    },
+                    soft: None,
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::State(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Runtime {
+                        index: 1usize,
+                        negated: true,
+                    },
+                    upper: ::mpc_runtime::mpc::Limit::Runtime {
+                        index: 1usize,
+                        negated: false,
+                    },
+                    soft: Some(100f64),
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Output(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::None,
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
+                    soft: Some(50f64),
+                },
+            ],
+            penalties: &[],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Qp,
+            warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
         };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..15usize {
-            let u = moves[k.min(2usize)];
-            let next = MassSpring::step(&self.xbar[k], &u, &p);
-            let (obs, obs_jac) = MassSpring::observe(&next, &p);
-            finite_model = finite_model & finite(&next) & finite(&obs)
-                & finite(&obs_jac);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(10.0) * e * e;
-            let v = -p[1usize] - obs[1usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
-            }
-            let v = obs[1usize] - p[1usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
-            }
-            let v = obs[2usize] - T::constant(1.5);
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost += T::constant(50.0) * v + T::constant(0.5) * v * v;
-            }
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            self.xbar[k + 1] = next;
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&MassSpring::step(&x, &u, &p));
         }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.05) * e * e + T::constant(0.01) * d * d;
+        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+            let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&MassSpring::outputs(&x, &p));
         }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        Ok(cost)
-    }
-    #[inline(always)]
-    fn condense(
-        &mut self,
-        qp: &mut ::mpc_runtime::qp::QpProblem<T, 48usize, 45usize>,
-        moves: &[[T; 1usize]; 3usize],
-        reference: &MassSpringReference<T>,
-    ) {
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        {
-            let c0: T = moves[0][0];
-            let c1: T = moves[1][0];
-            let c2: T = moves[2][0];
-            let c8: T = uref[0] * T::constant(-0.1);
-            let c15: T = c1 * T::constant(-0.02);
-            let c40: T = self.obs[0][1] - c0 * T::constant(0.04975);
-            let c43: T = self.obs[0][2] - c0 * T::constant(0.0012500000000000002);
-            let c68: T = self.obs[1][1] - c0 * T::constant(0.0486356)
-                - c1 * T::constant(0.04975);
-            let c73: T = self.obs[1][2] - c0 * T::constant(0.006198562500000001)
-                - c1 * T::constant(0.0012500000000000002);
-            let c74: T = self.obs[1][0] - reference.track[1][0];
-            let c105: T = self.obs[2][1] - c0 * T::constant(0.047298578575625)
-                - c1 * T::constant(0.0486356) - c2 * T::constant(0.04975);
-            let c112: T = self.obs[2][2] - c0 * T::constant(0.011030056496875003)
-                - c1 * T::constant(0.006198562500000001)
-                - c2 * T::constant(0.0012500000000000002);
-            let c113: T = self.obs[2][0] - reference.track[2][0];
-            let c150: T = self.obs[3][1] - c0 * T::constant(0.045749468328031)
-                - c1 * T::constant(0.047298578575625) - c2 * T::constant(0.0983856);
-            let c158: T = self.obs[3][2] - c0 * T::constant(0.015722477494528597)
-                - c1 * T::constant(0.011030056496875003)
-                - c2 * T::constant(0.007448562500000001);
-            let c159: T = self.obs[3][0] - reference.track[3][0];
-            let c207: T = self.obs[4][1] - c0 * T::constant(0.04399967381754035)
-                - c1 * T::constant(0.045749468328031)
-                - c2 * T::constant(0.145684178575625);
-            let c215: T = self.obs[4][2] - c0 * T::constant(0.02025489649629952)
-                - c1 * T::constant(0.015722477494528597)
-                - c2 * T::constant(0.018478618996875005);
-            let c216: T = self.obs[4][0] - reference.track[4][0];
-            let c264: T = self.obs[5][1] - c0 * T::constant(0.042061399615608466)
-                - c1 * T::constant(0.04399967381754035)
-                - c2 * T::constant(0.191433646903656);
-            let c272: T = self.obs[5][2] - c0 * T::constant(0.024607545420524412)
-                - c1 * T::constant(0.02025489649629952)
-                - c2 * T::constant(0.0342010964914036);
-            let c273: T = self.obs[5][0] - reference.track[5][0];
-            let c321: T = self.obs[6][1] - c0 * T::constant(0.039947575629067256)
-                - c1 * T::constant(0.042061399615608466)
-                - c2 * T::constant(0.23543332072119638);
-            let c329: T = self.obs[6][2] - c0 * T::constant(0.0287618952505018)
-                - c1 * T::constant(0.024607545420524412)
-                - c2 * T::constant(0.05445599298770312);
-            let c330: T = self.obs[6][0] - reference.track[6][0];
-            let c378: T = self.obs[7][1] - c0 * T::constant(0.03767178011580002)
-                - c1 * T::constant(0.039947575629067256)
-                - c2 * T::constant(0.27749472033680483);
-            let c386: T = self.obs[7][2] - c0 * T::constant(0.032700726656530864)
-                - c1 * T::constant(0.0287618952505018)
-                - c2 * T::constant(0.07906353840822754);
-            let c387: T = self.obs[7][0] - reference.track[7][0];
-            let c435: T = self.obs[8][1] - c0 * T::constant(0.03524816081518844)
-                - c1 * T::constant(0.03767178011580002)
-                - c2 * T::constant(0.31744229596587215);
-            let c443: T = self.obs[8][2] - c0 * T::constant(0.0364081928697323)
-                - c1 * T::constant(0.032700726656530864)
-                - c2 * T::constant(0.10782543365872933);
-            let c444: T = self.obs[8][0] - reference.track[8][0];
-            let c492: T = self.obs[9][1] - c0 * T::constant(0.032691354618678024)
-                - c1 * T::constant(0.03524816081518844)
-                - c2 * T::constant(0.35511407608167217);
-            let c500: T = self.obs[9][2] - c0 * T::constant(0.039869874629756386)
-                - c1 * T::constant(0.0364081928697323)
-                - c2 * T::constant(0.1405261603152602);
-            let c501: T = self.obs[9][0] - reference.track[9][0];
-            let c549: T = self.obs[10][1] - c0 * T::constant(0.0300164062056626)
-                - c1 * T::constant(0.032691354618678024)
-                - c2 * T::constant(0.3903622368968606);
-            let c557: T = self.obs[10][2] - c0 * T::constant(0.04307282707102766)
-                - c1 * T::constant(0.039869874629756386)
-                - c2 * T::constant(0.1769343531849925);
-            let c558: T = self.obs[10][0] - reference.track[10][0];
-            let c606: T = self.obs[11][1] - c0 * T::constant(0.02723868606762921)
-                - c1 * T::constant(0.0300164062056626)
-                - c2 * T::constant(0.4230535915155387);
-            let c614: T = self.obs[11][2] - c0 * T::constant(0.0460056184546523)
-                - c1 * T::constant(0.04307282707102766)
-                - c2 * T::constant(0.2168042278147489);
-            let c615: T = self.obs[11][0] - reference.track[11][0];
-            let c663: T = self.obs[12][1] - c0 * T::constant(0.0243738083391799)
-                - c1 * T::constant(0.02723868606762921)
-                - c2 * T::constant(0.4530699977212013);
-            let c671: T = self.obs[12][2] - c0 * T::constant(0.04865836069531309)
-                - c1 * T::constant(0.0460056184546523)
-                - c2 * T::constant(0.25987705488577656);
-            let c672: T = self.obs[12][0] - reference.track[12][0];
-            let c720: T = self.obs[13][1] - c0 * T::constant(0.02143754884821442)
-                - c1 * T::constant(0.0243738083391799)
-                - c2 * T::constant(0.48030868378883057);
-            let c728: T = self.obs[13][2] - c0 * T::constant(0.05102273167419235)
-                - c1 * T::constant(0.04865836069531309)
-                - c2 * T::constant(0.30588267334042885);
-            let c729: T = self.obs[13][0] - reference.track[13][0];
-            let c777: T = self.obs[14][1] - c0 * T::constant(0.018445763789283615)
-                - c1 * T::constant(0.02143754884821442)
-                - c2 * T::constant(0.5046824921280104);
-            let c785: T = self.obs[14][2] - c0 * T::constant(0.05309198936999694)
-                - c1 * T::constant(0.05102273167419235)
-                - c2 * T::constant(0.35454103403574194);
-            let c786: T = self.obs[14][0] - reference.track[14][0];
-            let c789: T = c8 + uprev[0] * T::constant(-0.02) + c0 * T::constant(0.14)
-                + c15
-                + (self.obs[0][0] - reference.track[0][0])
-                    * T::constant(0.012500000000000002)
-                + c74 * T::constant(0.06198562500000001)
-                + c113 * T::constant(0.11030056496875003)
-                + c159 * T::constant(0.15722477494528597)
-                + c216 * T::constant(0.2025489649629952)
-                + c273 * T::constant(0.24607545420524413)
-                + c330 * T::constant(0.287618952505018)
-                + c387 * T::constant(0.32700726656530865)
-                + c444 * T::constant(0.364081928697323)
-                + c501 * T::constant(0.39869874629756386)
-                + c558 * T::constant(0.4307282707102766)
-                + c615 * T::constant(0.460056184546523)
-                + c672 * T::constant(0.4865836069531309)
-                + c729 * T::constant(0.5102273167419235)
-                + c786 * T::constant(0.5309198936999694);
-            let c793: T = c8 + c0 * T::constant(-0.02) + c1 * T::constant(0.14)
-                + c2 * T::constant(-0.02) + T::constant(0.012500000000000002) * c74
-                + T::constant(0.06198562500000001) * c113
-                + T::constant(0.11030056496875003) * c159
-                + T::constant(0.15722477494528597) * c216
-                + T::constant(0.2025489649629952) * c273
-                + T::constant(0.24607545420524413) * c330
-                + T::constant(0.287618952505018) * c387
-                + T::constant(0.32700726656530865) * c444
-                + T::constant(0.364081928697323) * c501
-                + T::constant(0.39869874629756386) * c558
-                + T::constant(0.4307282707102766) * c615
-                + T::constant(0.460056184546523) * c672
-                + T::constant(0.4865836069531309) * c729
-                + T::constant(0.5102273167419235) * c786;
-            let c798: T = c8 + c15 + c2 * T::constant(0.12000000000000001)
-                + T::constant(0.012500000000000002) * c113
-                + c159 * T::constant(0.07448562500000001)
-                + c216 * T::constant(0.18478618996875004)
-                + c273 * T::constant(0.342010964914036)
-                + c330 * T::constant(0.5445599298770312)
-                + c387 * T::constant(0.7906353840822754)
-                + c444 * T::constant(1.0782543365872934)
-                + c501 * T::constant(1.405261603152602)
-                + c558 * T::constant(1.769343531849925)
-                + c615 * T::constant(2.168042278147489)
-                + c672 * T::constant(2.5987705488577655)
-                + c729 * T::constant(3.0588267334042882)
-                + c786 * T::constant(3.5454103403574195);
-            qp.g[0] = c789;
-            qp.g[1] = c793;
-            qp.g[2] = c798;
-            self.offset[0 + 0] = c40;
-            self.offset[15 + 0] = c40;
-            self.offset[30 + 0] = c43;
-            self.offset[0 + 1] = c68;
-            self.offset[15 + 1] = c68;
-            self.offset[30 + 1] = c73;
-            self.offset[0 + 2] = c105;
-            self.offset[15 + 2] = c105;
-            self.offset[30 + 2] = c112;
-            self.offset[0 + 3] = c150;
-            self.offset[15 + 3] = c150;
-            self.offset[30 + 3] = c158;
-            self.offset[0 + 4] = c207;
-            self.offset[15 + 4] = c207;
-            self.offset[30 + 4] = c215;
-            self.offset[0 + 5] = c264;
-            self.offset[15 + 5] = c264;
-            self.offset[30 + 5] = c272;
-            self.offset[0 + 6] = c321;
-            self.offset[15 + 6] = c321;
-            self.offset[30 + 6] = c329;
-            self.offset[0 + 7] = c378;
-            self.offset[15 + 7] = c378;
-            self.offset[30 + 7] = c386;
-            self.offset[0 + 8] = c435;
-            self.offset[15 + 8] = c435;
-            self.offset[30 + 8] = c443;
-            self.offset[0 + 9] = c492;
-            self.offset[15 + 9] = c492;
-            self.offset[30 + 9] = c500;
-            self.offset[0 + 10] = c549;
-            self.offset[15 + 10] = c549;
-            self.offset[30 + 10] = c557;
-            self.offset[0 + 11] = c606;
-            self.offset[15 + 11] = c606;
-            self.offset[30 + 11] = c614;
-            self.offset[0 + 12] = c663;
-            self.offset[15 + 12] = c663;
-            self.offset[30 + 12] = c671;
-            self.offset[0 + 13] = c720;
-            self.offset[15 + 13] = c720;
-            self.offset[30 + 13] = c728;
-            self.offset[0 + 14] = c777;
-            self.offset[15 + 14] = c777;
-            self.offset[30 + 14] = c785;
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
+            panic!("{} has no penalty {j}", "MassSpring")
         }
     }
-    #[inline(always)]
-    fn bounds(
-        &self,
-        qp: &mut ::mpc_runtime::qp::QpProblem<T, 48usize, 45usize>,
-        reference: &MassSpringReference<T>,
-        params: &MassSpringParams<T>,
-    ) {
-        let p = params.scalars();
-        let uprev = reference.previous_input.to_array();
-        let lo: [T; 1usize] = [-p[0usize]];
-        let hi: [T; 1usize] = [p[0usize]];
-        for j in 0..3usize {
-            for i in 0..1usize {
-                qp.lb[j * 1usize + i] = lo[i];
-                qp.ub[j * 1usize + i] = hi[i];
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for MassSpringKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 16usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+                offset: [<T as ::mpc_runtime::Real>::ZERO; 45usize],
+                factor: ::mpc_runtime::__private::block_factor(
+                    &MassSpring::FACTOR,
+                    MassSpring::SLACK_FACTOR,
+                ),
             }
         }
-        for k in 0..15usize {
-            let r = 0usize + k;
-            qp.lba[r] = -p[1usize] - self.offset[r];
-        }
-        for k in 0..15usize {
-            let r = 15usize + k;
-            qp.uba[r] = p[1usize] - self.offset[r];
-        }
-        for k in 0..15usize {
-            let r = 30usize + k;
-            qp.uba[r] = T::constant(1.5) - self.offset[r];
-        }
     }
-    fn increment_limits(params: &MassSpringParams<T>) -> [(T, T); 1usize] {
-        let p = params.scalars();
-        let (lo, hi): ([T; 1usize], [T; 1usize]) = (
-            [-<T as ::mpc_runtime::Real>::INFINITY],
-            [<T as ::mpc_runtime::Real>::INFINITY],
-        );
-        ::core::array::from_fn(|i| (lo[i], hi[i]))
-    }
-    fn value_and_gradient(
-        &mut self,
-        moves: &[[T; 1usize]; 3usize],
-        state: &MassSpringState<T>,
-        reference: &MassSpringReference<T>,
-        params: &MassSpringParams<T>,
-    ) -> Result<(T, [[T; 1usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
-        };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..15usize {
-            let (next, jac) = MassSpring::linearize(
-                &self.xbar[k],
-                &moves[k.min(2usize)],
-                &p,
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private::Kernels<T, 1usize, 3usize, 48usize, 45usize>
+    for MassSpringKernels<T> {
+        type State = MassSpringState<T>;
+        type Reference = MassSpringReference<T>;
+        type Params = MassSpringParams<T>;
+        type States = [[T; 2usize]; 15usize];
+        const LINEARIZATION_OPERATIONS: usize = MassSpring::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = MassSpring::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = MassSpring::OBJECTIVE_OPERATIONS;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 48usize, 45usize>) {
+            qp.h[0][0] = T::constant(0.2299894135427755);
+            qp.h[1][0] = T::constant(0.062429584842613246);
+            qp.h[0][1] = T::constant(0.062429584842613246);
+            qp.h[1][1] = T::constant(0.21589561686645614);
+            qp.h[2][0] = T::constant(0.3984884625558537);
+            qp.h[0][2] = T::constant(0.3984884625558537);
+            qp.h[2][1] = T::constant(0.3532571117088281);
+            qp.h[1][2] = T::constant(0.3532571117088281);
+            qp.h[2][2] = T::constant(2.156340594777892);
+            qp.a[0 + 0][0] = T::constant(0.04975);
+            qp.a[0 + 0][1] = T::constant(0.0);
+            qp.a[0 + 0][2] = T::constant(0.0);
+            qp.a[15 + 0][0] = T::constant(0.04975);
+            qp.a[15 + 0][1] = T::constant(0.0);
+            qp.a[15 + 0][2] = T::constant(0.0);
+            qp.a[30 + 0][0] = T::constant(0.0012500000000000002);
+            qp.a[30 + 0][1] = T::constant(0.0);
+            qp.a[30 + 0][2] = T::constant(0.0);
+            qp.a[0 + 1][0] = T::constant(0.0486356);
+            qp.a[0 + 1][1] = T::constant(0.04975);
+            qp.a[0 + 1][2] = T::constant(0.0);
+            qp.a[15 + 1][0] = T::constant(0.0486356);
+            qp.a[15 + 1][1] = T::constant(0.04975);
+            qp.a[15 + 1][2] = T::constant(0.0);
+            qp.a[30 + 1][0] = T::constant(0.006198562500000001);
+            qp.a[30 + 1][1] = T::constant(0.0012500000000000002);
+            qp.a[30 + 1][2] = T::constant(0.0);
+            qp.a[0 + 2][0] = T::constant(0.047298578575625);
+            qp.a[0 + 2][1] = T::constant(0.0486356);
+            qp.a[0 + 2][2] = T::constant(0.04975);
+            qp.a[15 + 2][0] = T::constant(0.047298578575625);
+            qp.a[15 + 2][1] = T::constant(0.0486356);
+            qp.a[15 + 2][2] = T::constant(0.04975);
+            qp.a[30 + 2][0] = T::constant(0.011030056496875003);
+            qp.a[30 + 2][1] = T::constant(0.006198562500000001);
+            qp.a[30 + 2][2] = T::constant(0.0012500000000000002);
+            qp.a[0 + 3][0] = T::constant(0.045749468328031);
+            qp.a[0 + 3][1] = T::constant(0.047298578575625);
+            qp.a[0 + 3][2] = T::constant(0.0983856);
+            qp.a[15 + 3][0] = T::constant(0.045749468328031);
+            qp.a[15 + 3][1] = T::constant(0.047298578575625);
+            qp.a[15 + 3][2] = T::constant(0.0983856);
+            qp.a[30 + 3][0] = T::constant(0.015722477494528597);
+            qp.a[30 + 3][1] = T::constant(0.011030056496875003);
+            qp.a[30 + 3][2] = T::constant(0.007448562500000001);
+            qp.a[0 + 4][0] = T::constant(0.04399967381754035);
+            qp.a[0 + 4][1] = T::constant(0.045749468328031);
+            qp.a[0 + 4][2] = T::constant(0.145684178575625);
+            qp.a[15 + 4][0] = T::constant(0.04399967381754035);
+            qp.a[15 + 4][1] = T::constant(0.045749468328031);
+            qp.a[15 + 4][2] = T::constant(0.145684178575625);
+            qp.a[30 + 4][0] = T::constant(0.02025489649629952);
+            qp.a[30 + 4][1] = T::constant(0.015722477494528597);
+            qp.a[30 + 4][2] = T::constant(0.018478618996875005);
+            qp.a[0 + 5][0] = T::constant(0.042061399615608466);
+            qp.a[0 + 5][1] = T::constant(0.04399967381754035);
+            qp.a[0 + 5][2] = T::constant(0.191433646903656);
+            qp.a[15 + 5][0] = T::constant(0.042061399615608466);
+            qp.a[15 + 5][1] = T::constant(0.04399967381754035);
+            qp.a[15 + 5][2] = T::constant(0.191433646903656);
+            qp.a[30 + 5][0] = T::constant(0.024607545420524412);
+            qp.a[30 + 5][1] = T::constant(0.02025489649629952);
+            qp.a[30 + 5][2] = T::constant(0.0342010964914036);
+            qp.a[0 + 6][0] = T::constant(0.039947575629067256);
+            qp.a[0 + 6][1] = T::constant(0.042061399615608466);
+            qp.a[0 + 6][2] = T::constant(0.23543332072119638);
+            qp.a[15 + 6][0] = T::constant(0.039947575629067256);
+            qp.a[15 + 6][1] = T::constant(0.042061399615608466);
+            qp.a[15 + 6][2] = T::constant(0.23543332072119638);
+            qp.a[30 + 6][0] = T::constant(0.0287618952505018);
+            qp.a[30 + 6][1] = T::constant(0.024607545420524412);
+            qp.a[30 + 6][2] = T::constant(0.05445599298770312);
+            qp.a[0 + 7][0] = T::constant(0.03767178011580002);
+            qp.a[0 + 7][1] = T::constant(0.039947575629067256);
+            qp.a[0 + 7][2] = T::constant(0.27749472033680483);
+            qp.a[15 + 7][0] = T::constant(0.03767178011580002);
+            qp.a[15 + 7][1] = T::constant(0.039947575629067256);
+            qp.a[15 + 7][2] = T::constant(0.27749472033680483);
+            qp.a[30 + 7][0] = T::constant(0.032700726656530864);
+            qp.a[30 + 7][1] = T::constant(0.0287618952505018);
+            qp.a[30 + 7][2] = T::constant(0.07906353840822754);
+            qp.a[0 + 8][0] = T::constant(0.03524816081518844);
+            qp.a[0 + 8][1] = T::constant(0.03767178011580002);
+            qp.a[0 + 8][2] = T::constant(0.31744229596587215);
+            qp.a[15 + 8][0] = T::constant(0.03524816081518844);
+            qp.a[15 + 8][1] = T::constant(0.03767178011580002);
+            qp.a[15 + 8][2] = T::constant(0.31744229596587215);
+            qp.a[30 + 8][0] = T::constant(0.0364081928697323);
+            qp.a[30 + 8][1] = T::constant(0.032700726656530864);
+            qp.a[30 + 8][2] = T::constant(0.10782543365872933);
+            qp.a[0 + 9][0] = T::constant(0.032691354618678024);
+            qp.a[0 + 9][1] = T::constant(0.03524816081518844);
+            qp.a[0 + 9][2] = T::constant(0.35511407608167217);
+            qp.a[15 + 9][0] = T::constant(0.032691354618678024);
+            qp.a[15 + 9][1] = T::constant(0.03524816081518844);
+            qp.a[15 + 9][2] = T::constant(0.35511407608167217);
+            qp.a[30 + 9][0] = T::constant(0.039869874629756386);
+            qp.a[30 + 9][1] = T::constant(0.0364081928697323);
+            qp.a[30 + 9][2] = T::constant(0.1405261603152602);
+            qp.a[0 + 10][0] = T::constant(0.0300164062056626);
+            qp.a[0 + 10][1] = T::constant(0.032691354618678024);
+            qp.a[0 + 10][2] = T::constant(0.3903622368968606);
+            qp.a[15 + 10][0] = T::constant(0.0300164062056626);
+            qp.a[15 + 10][1] = T::constant(0.032691354618678024);
+            qp.a[15 + 10][2] = T::constant(0.3903622368968606);
+            qp.a[30 + 10][0] = T::constant(0.04307282707102766);
+            qp.a[30 + 10][1] = T::constant(0.039869874629756386);
+            qp.a[30 + 10][2] = T::constant(0.1769343531849925);
+            qp.a[0 + 11][0] = T::constant(0.02723868606762921);
+            qp.a[0 + 11][1] = T::constant(0.0300164062056626);
+            qp.a[0 + 11][2] = T::constant(0.4230535915155387);
+            qp.a[15 + 11][0] = T::constant(0.02723868606762921);
+            qp.a[15 + 11][1] = T::constant(0.0300164062056626);
+            qp.a[15 + 11][2] = T::constant(0.4230535915155387);
+            qp.a[30 + 11][0] = T::constant(0.0460056184546523);
+            qp.a[30 + 11][1] = T::constant(0.04307282707102766);
+            qp.a[30 + 11][2] = T::constant(0.2168042278147489);
+            qp.a[0 + 12][0] = T::constant(0.0243738083391799);
+            qp.a[0 + 12][1] = T::constant(0.02723868606762921);
+            qp.a[0 + 12][2] = T::constant(0.4530699977212013);
+            qp.a[15 + 12][0] = T::constant(0.0243738083391799);
+            qp.a[15 + 12][1] = T::constant(0.02723868606762921);
+            qp.a[15 + 12][2] = T::constant(0.4530699977212013);
+            qp.a[30 + 12][0] = T::constant(0.04865836069531309);
+            qp.a[30 + 12][1] = T::constant(0.0460056184546523);
+            qp.a[30 + 12][2] = T::constant(0.25987705488577656);
+            qp.a[0 + 13][0] = T::constant(0.02143754884821442);
+            qp.a[0 + 13][1] = T::constant(0.0243738083391799);
+            qp.a[0 + 13][2] = T::constant(0.48030868378883057);
+            qp.a[15 + 13][0] = T::constant(0.02143754884821442);
+            qp.a[15 + 13][1] = T::constant(0.0243738083391799);
+            qp.a[15 + 13][2] = T::constant(0.48030868378883057);
+            qp.a[30 + 13][0] = T::constant(0.05102273167419235);
+            qp.a[30 + 13][1] = T::constant(0.04865836069531309);
+            qp.a[30 + 13][2] = T::constant(0.30588267334042885);
+            qp.a[0 + 14][0] = T::constant(0.018445763789283615);
+            qp.a[0 + 14][1] = T::constant(0.02143754884821442);
+            qp.a[0 + 14][2] = T::constant(0.5046824921280104);
+            qp.a[15 + 14][0] = T::constant(0.018445763789283615);
+            qp.a[15 + 14][1] = T::constant(0.02143754884821442);
+            qp.a[15 + 14][2] = T::constant(0.5046824921280104);
+            qp.a[30 + 14][0] = T::constant(0.05309198936999694);
+            qp.a[30 + 14][1] = T::constant(0.05102273167419235);
+            qp.a[30 + 14][2] = T::constant(0.35454103403574194);
+            for k in 0..15usize {
+                let (v, r) = (3usize + 0usize + k, 0usize + k);
+                qp.h[v][v] = T::constant(2.0);
+                qp.g[v] = T::constant(100.0);
+                qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+                qp.a[r][v] = T::constant(1.0);
+            }
+            for k in 0..15usize {
+                let (v, r) = (3usize + 15usize + k, 15usize + k);
+                qp.h[v][v] = T::constant(2.0);
+                qp.g[v] = T::constant(100.0);
+                qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+                qp.a[r][v] = T::constant(-1.0);
+            }
+            for k in 0..15usize {
+                let (v, r) = (3usize + 30usize + k, 30usize + k);
+                qp.h[v][v] = T::constant(1.0);
+                qp.g[v] = T::constant(50.0);
+                qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+                qp.a[r][v] = T::constant(-1.0);
+            }
+        }
+        fn check(
+            state: &MassSpringState<T>,
+            reference: &MassSpringReference<T>,
+            params: &MassSpringParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 1usize]; 3usize],
+            state: &MassSpringState<T>,
+            reference: &MassSpringReference<T>,
+            params: &MassSpringParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..15usize {
+                let u = moves[k.min(2usize)];
+                let next = MassSpring::step(&self.xbar[k], &u, &p);
+                let (obs, obs_jac) = MassSpring::observe(&next, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let v = -p[1usize] - obs[1usize];
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
+                }
+                let v = obs[1usize] - p[1usize];
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
+                }
+                let v = obs[2usize] - T::constant(1.5);
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(50.0) * v + T::constant(0.5) * v * v;
+                }
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.05) * e * e + T::constant(0.01) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 48usize, 45usize>,
+            moves: &[[T; 1usize]; 3usize],
+            reference: &MassSpringReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c0: T = moves[0][0];
+                let c1: T = moves[1][0];
+                let c2: T = moves[2][0];
+                let c8: T = uref[0] * T::constant(-0.1);
+                let c15: T = c1 * T::constant(-0.02);
+                let c40: T = self.obs[0][1] - c0 * T::constant(0.04975);
+                let c43: T = self.obs[0][2] - c0 * T::constant(0.0012500000000000002);
+                let c68: T = self.obs[1][1] - c0 * T::constant(0.0486356)
+                    - c1 * T::constant(0.04975);
+                let c73: T = self.obs[1][2] - c0 * T::constant(0.006198562500000001)
+                    - c1 * T::constant(0.0012500000000000002);
+                let c74: T = self.obs[1][0] - reference.track[1][0];
+                let c105: T = self.obs[2][1] - c0 * T::constant(0.047298578575625)
+                    - c1 * T::constant(0.0486356) - c2 * T::constant(0.04975);
+                let c112: T = self.obs[2][2] - c0 * T::constant(0.011030056496875003)
+                    - c1 * T::constant(0.006198562500000001)
+                    - c2 * T::constant(0.0012500000000000002);
+                let c113: T = self.obs[2][0] - reference.track[2][0];
+                let c150: T = self.obs[3][1] - c0 * T::constant(0.045749468328031)
+                    - c1 * T::constant(0.047298578575625) - c2 * T::constant(0.0983856);
+                let c158: T = self.obs[3][2] - c0 * T::constant(0.015722477494528597)
+                    - c1 * T::constant(0.011030056496875003)
+                    - c2 * T::constant(0.007448562500000001);
+                let c159: T = self.obs[3][0] - reference.track[3][0];
+                let c207: T = self.obs[4][1] - c0 * T::constant(0.04399967381754035)
+                    - c1 * T::constant(0.045749468328031)
+                    - c2 * T::constant(0.145684178575625);
+                let c215: T = self.obs[4][2] - c0 * T::constant(0.02025489649629952)
+                    - c1 * T::constant(0.015722477494528597)
+                    - c2 * T::constant(0.018478618996875005);
+                let c216: T = self.obs[4][0] - reference.track[4][0];
+                let c264: T = self.obs[5][1] - c0 * T::constant(0.042061399615608466)
+                    - c1 * T::constant(0.04399967381754035)
+                    - c2 * T::constant(0.191433646903656);
+                let c272: T = self.obs[5][2] - c0 * T::constant(0.024607545420524412)
+                    - c1 * T::constant(0.02025489649629952)
+                    - c2 * T::constant(0.0342010964914036);
+                let c273: T = self.obs[5][0] - reference.track[5][0];
+                let c321: T = self.obs[6][1] - c0 * T::constant(0.039947575629067256)
+                    - c1 * T::constant(0.042061399615608466)
+                    - c2 * T::constant(0.23543332072119638);
+                let c329: T = self.obs[6][2] - c0 * T::constant(0.0287618952505018)
+                    - c1 * T::constant(0.024607545420524412)
+                    - c2 * T::constant(0.05445599298770312);
+                let c330: T = self.obs[6][0] - reference.track[6][0];
+                let c378: T = self.obs[7][1] - c0 * T::constant(0.03767178011580002)
+                    - c1 * T::constant(0.039947575629067256)
+                    - c2 * T::constant(0.27749472033680483);
+                let c386: T = self.obs[7][2] - c0 * T::constant(0.032700726656530864)
+                    - c1 * T::constant(0.0287618952505018)
+                    - c2 * T::constant(0.07906353840822754);
+                let c387: T = self.obs[7][0] - reference.track[7][0];
+                let c435: T = self.obs[8][1] - c0 * T::constant(0.03524816081518844)
+                    - c1 * T::constant(0.03767178011580002)
+                    - c2 * T::constant(0.31744229596587215);
+                let c443: T = self.obs[8][2] - c0 * T::constant(0.0364081928697323)
+                    - c1 * T::constant(0.032700726656530864)
+                    - c2 * T::constant(0.10782543365872933);
+                let c444: T = self.obs[8][0] - reference.track[8][0];
+                let c492: T = self.obs[9][1] - c0 * T::constant(0.032691354618678024)
+                    - c1 * T::constant(0.03524816081518844)
+                    - c2 * T::constant(0.35511407608167217);
+                let c500: T = self.obs[9][2] - c0 * T::constant(0.039869874629756386)
+                    - c1 * T::constant(0.0364081928697323)
+                    - c2 * T::constant(0.1405261603152602);
+                let c501: T = self.obs[9][0] - reference.track[9][0];
+                let c549: T = self.obs[10][1] - c0 * T::constant(0.0300164062056626)
+                    - c1 * T::constant(0.032691354618678024)
+                    - c2 * T::constant(0.3903622368968606);
+                let c557: T = self.obs[10][2] - c0 * T::constant(0.04307282707102766)
+                    - c1 * T::constant(0.039869874629756386)
+                    - c2 * T::constant(0.1769343531849925);
+                let c558: T = self.obs[10][0] - reference.track[10][0];
+                let c606: T = self.obs[11][1] - c0 * T::constant(0.02723868606762921)
+                    - c1 * T::constant(0.0300164062056626)
+                    - c2 * T::constant(0.4230535915155387);
+                let c614: T = self.obs[11][2] - c0 * T::constant(0.0460056184546523)
+                    - c1 * T::constant(0.04307282707102766)
+                    - c2 * T::constant(0.2168042278147489);
+                let c615: T = self.obs[11][0] - reference.track[11][0];
+                let c663: T = self.obs[12][1] - c0 * T::constant(0.0243738083391799)
+                    - c1 * T::constant(0.02723868606762921)
+                    - c2 * T::constant(0.4530699977212013);
+                let c671: T = self.obs[12][2] - c0 * T::constant(0.04865836069531309)
+                    - c1 * T::constant(0.0460056184546523)
+                    - c2 * T::constant(0.25987705488577656);
+                let c672: T = self.obs[12][0] - reference.track[12][0];
+                let c720: T = self.obs[13][1] - c0 * T::constant(0.02143754884821442)
+                    - c1 * T::constant(0.0243738083391799)
+                    - c2 * T::constant(0.48030868378883057);
+                let c728: T = self.obs[13][2] - c0 * T::constant(0.05102273167419235)
+                    - c1 * T::constant(0.04865836069531309)
+                    - c2 * T::constant(0.30588267334042885);
+                let c729: T = self.obs[13][0] - reference.track[13][0];
+                let c777: T = self.obs[14][1] - c0 * T::constant(0.018445763789283615)
+                    - c1 * T::constant(0.02143754884821442)
+                    - c2 * T::constant(0.5046824921280104);
+                let c785: T = self.obs[14][2] - c0 * T::constant(0.05309198936999694)
+                    - c1 * T::constant(0.05102273167419235)
+                    - c2 * T::constant(0.35454103403574194);
+                let c786: T = self.obs[14][0] - reference.track[14][0];
+                let c789: T = c8 + uprev[0] * T::constant(-0.02) + c0 * T::constant(0.14)
+                    + c15
+                    + (self.obs[0][0] - reference.track[0][0])
+                        * T::constant(0.012500000000000002)
+                    + c74 * T::constant(0.06198562500000001)
+                    + c113 * T::constant(0.11030056496875003)
+                    + c159 * T::constant(0.15722477494528597)
+                    + c216 * T::constant(0.2025489649629952)
+                    + c273 * T::constant(0.24607545420524413)
+                    + c330 * T::constant(0.287618952505018)
+                    + c387 * T::constant(0.32700726656530865)
+                    + c444 * T::constant(0.364081928697323)
+                    + c501 * T::constant(0.39869874629756386)
+                    + c558 * T::constant(0.4307282707102766)
+                    + c615 * T::constant(0.460056184546523)
+                    + c672 * T::constant(0.4865836069531309)
+                    + c729 * T::constant(0.5102273167419235)
+                    + c786 * T::constant(0.5309198936999694);
+                let c793: T = c8 + c0 * T::constant(-0.02) + c1 * T::constant(0.14)
+                    + c2 * T::constant(-0.02) + T::constant(0.012500000000000002) * c74
+                    + T::constant(0.06198562500000001) * c113
+                    + T::constant(0.11030056496875003) * c159
+                    + T::constant(0.15722477494528597) * c216
+                    + T::constant(0.2025489649629952) * c273
+                    + T::constant(0.24607545420524413) * c330
+                    + T::constant(0.287618952505018) * c387
+                    + T::constant(0.32700726656530865) * c444
+                    + T::constant(0.364081928697323) * c501
+                    + T::constant(0.39869874629756386) * c558
+                    + T::constant(0.4307282707102766) * c615
+                    + T::constant(0.460056184546523) * c672
+                    + T::constant(0.4865836069531309) * c729
+                    + T::constant(0.5102273167419235) * c786;
+                let c798: T = c8 + c15 + c2 * T::constant(0.12000000000000001)
+                    + T::constant(0.012500000000000002) * c113
+                    + c159 * T::constant(0.07448562500000001)
+                    + c216 * T::constant(0.18478618996875004)
+                    + c273 * T::constant(0.342010964914036)
+                    + c330 * T::constant(0.5445599298770312)
+                    + c387 * T::constant(0.7906353840822754)
+                    + c444 * T::constant(1.0782543365872934)
+                    + c501 * T::constant(1.405261603152602)
+                    + c558 * T::constant(1.769343531849925)
+                    + c615 * T::constant(2.168042278147489)
+                    + c672 * T::constant(2.5987705488577655)
+                    + c729 * T::constant(3.0588267334042882)
+                    + c786 * T::constant(3.5454103403574195);
+                qp.g[0] = c789;
+                qp.g[1] = c793;
+                qp.g[2] = c798;
+                self.offset[0 + 0] = c40;
+                self.offset[15 + 0] = c40;
+                self.offset[30 + 0] = c43;
+                self.offset[0 + 1] = c68;
+                self.offset[15 + 1] = c68;
+                self.offset[30 + 1] = c73;
+                self.offset[0 + 2] = c105;
+                self.offset[15 + 2] = c105;
+                self.offset[30 + 2] = c112;
+                self.offset[0 + 3] = c150;
+                self.offset[15 + 3] = c150;
+                self.offset[30 + 3] = c158;
+                self.offset[0 + 4] = c207;
+                self.offset[15 + 4] = c207;
+                self.offset[30 + 4] = c215;
+                self.offset[0 + 5] = c264;
+                self.offset[15 + 5] = c264;
+                self.offset[30 + 5] = c272;
+                self.offset[0 + 6] = c321;
+                self.offset[15 + 6] = c321;
+                self.offset[30 + 6] = c329;
+                self.offset[0 + 7] = c378;
+                self.offset[15 + 7] = c378;
+                self.offset[30 + 7] = c386;
+                self.offset[0 + 8] = c435;
+                self.offset[15 + 8] = c435;
+                self.offset[30 + 8] = c443;
+                self.offset[0 + 9] = c492;
+                self.offset[15 + 9] = c492;
+                self.offset[30 + 9] = c500;
+                self.offset[0 + 10] = c549;
+                self.offset[15 + 10] = c549;
+                self.offset[30 + 10] = c557;
+                self.offset[0 + 11] = c606;
+                self.offset[15 + 11] = c606;
+                self.offset[30 + 11] = c614;
+                self.offset[0 + 12] = c663;
+                self.offset[15 + 12] = c663;
+                self.offset[30 + 12] = c671;
+                self.offset[0 + 13] = c720;
+                self.offset[15 + 13] = c720;
+                self.offset[30 + 13] = c728;
+                self.offset[0 + 14] = c777;
+                self.offset[15 + 14] = c777;
+                self.offset[30 + 14] = c785;
+            }
+        }
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 48usize, 45usize>,
+            reference: &MassSpringReference<T>,
+            params: &MassSpringParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 1usize] = [-p[0usize]];
+            let hi: [T; 1usize] = [p[0usize]];
+            for j in 0..3usize {
+                for i in 0..1usize {
+                    qp.lb[j * 1usize + i] = lo[i];
+                    qp.ub[j * 1usize + i] = hi[i];
+                }
+            }
+            for k in 0..15usize {
+                let r = 0usize + k;
+                qp.lba[r] = -p[1usize] - self.offset[r];
+            }
+            for k in 0..15usize {
+                let r = 15usize + k;
+                qp.uba[r] = p[1usize] - self.offset[r];
+            }
+            for k in 0..15usize {
+                let r = 30usize + k;
+                qp.uba[r] = T::constant(1.5) - self.offset[r];
+            }
+        }
+        fn increment_limits(params: &MassSpringParams<T>) -> [(T, T); 1usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 1usize], [T; 1usize]) = (
+                [-<T as ::mpc_runtime::Real>::INFINITY],
+                [<T as ::mpc_runtime::Real>::INFINITY],
             );
-            self.jac[k] = jac;
-            let (obs, obs_jac) = MassSpring::observe(&next, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(10.0) * e * e;
-            let v = -p[1usize] - obs[1usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
-            }
-            let v = obs[1usize] - p[1usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
-            }
-            let v = obs[2usize] - T::constant(1.5);
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost += T::constant(50.0) * v + T::constant(0.5) * v * v;
-            }
-            finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
-                & finite(&obs_jac);
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            self.xbar[k + 1] = next;
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
         }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
-        let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
-        for k in (0..15usize).rev() {
-            let obs = &self.obs[k];
-            let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
-            dy[0usize] += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
-            let v = -p[1usize] - obs[1usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                dy[1usize]
-                    += -<T as ::mpc_runtime::Real>::ONE
-                        * (T::constant(100.0) + T::constant(2.0) * v);
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 1usize]; 3usize],
+            state: &MassSpringState<T>,
+            reference: &MassSpringReference<T>,
+            params: &MassSpringParams<T>,
+        ) -> Result<(T, [[T; 1usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..15usize {
+                let (next, jac) = MassSpring::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(2usize)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = MassSpring::observe(&next, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let v = -p[1usize] - obs[1usize];
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
+                }
+                let v = obs[1usize] - p[1usize];
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
+                }
+                let v = obs[2usize] - T::constant(1.5);
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(50.0) * v + T::constant(0.5) * v * v;
+                }
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
             }
-            let v = obs[1usize] - p[1usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                dy[1usize]
-                    += <T as ::mpc_runtime::Real>::ONE
-                        * (T::constant(100.0) + T::constant(2.0) * v);
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
             }
-            let v = obs[2usize] - T::constant(1.5);
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                dy[2usize]
-                    += <T as ::mpc_runtime::Real>::ONE
-                        * (T::constant(50.0) + T::constant(1.0) * v);
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+            for k in (0..15usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+                dy[0usize]
+                    += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
+                let v = -p[1usize] - obs[1usize];
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    dy[1usize]
+                        += -<T as ::mpc_runtime::Real>::ONE
+                            * (T::constant(100.0) + T::constant(2.0) * v);
+                }
+                let v = obs[1usize] - p[1usize];
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    dy[1usize]
+                        += <T as ::mpc_runtime::Real>::ONE
+                            * (T::constant(100.0) + T::constant(2.0) * v);
+                }
+                let v = obs[2usize] - T::constant(1.5);
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    dy[2usize]
+                        += <T as ::mpc_runtime::Real>::ONE
+                            * (T::constant(50.0) + T::constant(1.0) * v);
+                }
+                let c: [[T; 2usize]; 3usize] = [
+                    [T::constant(1.0), T::constant(0.0)],
+                    [T::constant(0.0), T::constant(1.0)],
+                    [T::constant(2.0), T::constant(0.0)],
+                ];
+                for o in 0..3usize {
+                    for i in 0..2usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                let b: [[T; 1usize]; 2usize] = [
+                    [T::constant(0.0006250000000000001)],
+                    [T::constant(0.04975)],
+                ];
+                let m = k.min(2usize);
+                for i in 0..1usize {
+                    for r in 0..2usize {
+                        grad[m * 1usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 2usize]; 2usize] = [
+                    [T::constant(0.99875), T::constant(0.04975)],
+                    [T::constant(-0.0995), T::constant(0.97885)],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..2usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
             }
-            let c: [[T; 2usize]; 3usize] = [
-                [T::constant(1.0), T::constant(0.0)],
-                [T::constant(0.0), T::constant(1.0)],
-                [T::constant(2.0), T::constant(0.0)],
-            ];
-            for o in 0..3usize {
-                for i in 0..2usize {
-                    lambda[i] += dy[o] * c[o][i];
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 1usize + 0usize]
+                    += T::constant(0.1) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.02) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 1usize + 0usize]
+                        -= T::constant(0.02) * (moves[j][0usize] - previous);
                 }
             }
-            let b: [[T; 1usize]; 2usize] = [
-                [T::constant(0.0006250000000000001)],
-                [T::constant(0.04975)],
-            ];
-            let m = k.min(2usize);
-            for i in 0..1usize {
-                for r in 0..2usize {
-                    grad[m * 1usize + i] += b[r][i] * lambda[r];
-                }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.05) * e * e + T::constant(0.01) * d * d;
             }
-            let a: [[T; 2usize]; 2usize] = [
-                [T::constant(0.99875), T::constant(0.04975)],
-                [T::constant(-0.0995), T::constant(0.97885)],
-            ];
-            lambda = ::core::array::from_fn(|i| {
-                let mut s = <T as ::mpc_runtime::Real>::ZERO;
-                for r in 0..2usize {
-                    s += a[r][i] * lambda[r];
-                }
-                s
-            });
-        }
-        for j in 0..3usize {
-            let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            grad[j * 1usize + 0usize]
-                += T::constant(0.1) * (moves[j][0usize] - uref[0usize])
-                    + T::constant(0.02) * (moves[j][0usize] - previous);
-            if j > 0 {
-                grad[(j - 1) * 1usize + 0usize]
-                    -= T::constant(0.02) * (moves[j][0usize] - previous);
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
             }
-        }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.05) * e * e + T::constant(0.01) * d * d;
-        }
-        if !finite(&grad) {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        Ok((
-            cost,
-            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 1usize + i])),
-        ))
-    }
-    #[inline(always)]
-    fn predict(
-        moves: &[[T; 1usize]; 3usize],
-        state: &MassSpringState<T>,
-        reference: &MassSpringReference<T>,
-        params: &MassSpringParams<T>,
-    ) -> (T, [[T; 2usize]; 15usize]) {
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut x = state.to_array();
-        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize];
-        for k in 0..15usize {
-            x = MassSpring::step(&x, &moves[k.min(2usize)], &p);
-            states[k] = x;
-            let obs = MassSpring::observed(&x, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(10.0) * e * e;
-            let v = -p[1usize] - obs[1usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
-            }
-            let v = obs[1usize] - p[1usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
-            }
-            let v = obs[2usize] - T::constant(1.5);
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost += T::constant(50.0) * v + T::constant(0.5) * v * v;
-            }
-        }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.05) * e * e + T::constant(0.01) * d * d;
-        }
-        (cost, states)
-    }
-    fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, 48usize>> {
-        Some(&self.factor)
-    }
-    fn states(&self) -> [[T; 2usize]; 15usize] {
-        ::core::array::from_fn(|k| self.xbar[k + 1])
-    }
-}
-impl MassSpring {
-    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-    pub fn new() -> Self {
-        Self::default()
-    }
-    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing), counted in the macro (a penalty over an array for
-    /// one entry).
-    pub const GENERATED_OPERATIONS: usize = 556usize;
-    /// Arithmetic operations of one adjoint gradient with the objective (the
-    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
-    pub const GRADIENT_OPERATIONS: usize = 729usize;
-    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
-    pub const OBJECTIVE_OPERATIONS: usize = 408usize;
-    /// Whether the condensing code is unrolled over the stages (else a loop).
-    pub const UNROLLED: bool = true;
-    /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`: the moves' block.
-    #[allow(clippy::all)]
-    const FACTOR: [[f64; 3usize]; 3usize] = [
-        [2.0851921298127216f64, 0f64, 0f64],
-        [-0.6085710605613984f64, 2.2419643134016733f64, 0f64],
-        [-1.2960147413745229f64, -1.1418521276878462f64, 0.9268901343485071f64],
-    ];
-    /// The slacks' diagonal of `L^-1`: per soft side, its stages and their value.
-    const SLACK_FACTOR: &[(usize, f64)] = &[
-        (15usize, 0.7071067811865475f64),
-        (15usize, 0.7071067811865475f64),
-        (15usize, 1f64),
-    ];
-}
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for MassSpring<T> {
-    fn default() -> Self {
-        Self {
-            solver: ::mpc_runtime::__private::Solver::new(MassSpringKernels::default()),
-        }
-    }
-}
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
-    /// Forgets the previous solution: the next solve starts cold, from zero moves.
-    pub fn reset(&mut self) {
-        self.solver.reset();
-    }
-    /// The moves of the last successful solve.
-    pub fn moves(&self) -> [MassSpringInput<T>; 3usize] {
-        self.solver.moves().map(MassSpringInput::from_array)
-    }
-    ///The moves the next solve would start from (a linear model's solve does not use them): the last answer's, or what [`Self::set_moves`] set.
-    pub fn start_moves(&self) -> [MassSpringInput<T>; 3usize] {
-        self.solver.start_moves().map(MassSpringInput::from_array)
-    }
-    ///Sets the moves the next solve starts from (a linear model's solve does not use them).
-    pub fn set_moves(&mut self, moves: &[MassSpringInput<T>; 3usize]) {
-        self.solver.set_start(moves.map(|m| m.to_array()));
-    }
-    /// The QP of the last linearisation (the tests compare it with the witness's); after
-    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
-    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 48usize, 45usize> {
-        self.solver.qp()
-    }
-    /// The QP a solve would build at `moves`: the model linearised and condensed along
-    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
-    /// at the iterate before its answer when it stopped on the gradient alone).
-    /// Changes the linearisation, not the moves or the warm start.
-    pub fn qp_at(
-        &mut self,
-        state: &MassSpringState<T>,
-        moves: &[[T; 1usize]; 3usize],
-        reference: &MassSpringReference<T>,
-        params: &MassSpringParams<T>,
-    ) -> Result<
-        &::mpc_runtime::qp::QpProblem<T, 48usize, 45usize>,
-        ::mpc_runtime::mpc::SolveError,
-    > {
-        self.solver.qp_at(moves, state, reference, params)
-    }
-    /// The objective of `moves` from `state`: the cost of the declared problem with
-    /// the model simulated, the soft bounds' slacks at their smallest (the
-    /// violations), and the penalties summed over their arrays' entries.
-    pub fn objective(
-        state: &MassSpringState<T>,
-        moves: &[[T; 1usize]; 3usize],
-        reference: &MassSpringReference<T>,
-        params: &MassSpringParams<T>,
-    ) -> T {
-        <MassSpringKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            1usize,
-            3usize,
-            48usize,
-            45usize,
-        >>::predict(moves, state, reference, params)
-            .0
-    }
-    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
-    /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack), by the adjoint: one pass simulating `moves` with
-    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
-    /// gradient back. Overwrites the controller's linearisation (not its moves).
-    pub fn objective_gradient(
-        &mut self,
-        state: &MassSpringState<T>,
-        moves: &[[T; 1usize]; 3usize],
-        reference: &MassSpringReference<T>,
-        params: &MassSpringParams<T>,
-    ) -> Result<[T; 3usize], ::mpc_runtime::mpc::SolveError> {
-        <MassSpringKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            1usize,
-            3usize,
-            48usize,
-            45usize,
-        >>::check(state, reference, params)?;
-        let (_, grad) = <MassSpringKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            1usize,
-            3usize,
-            48usize,
-            45usize,
-        >>::value_and_gradient(
-            &mut self.solver.kernels,
-            moves,
-            state,
-            reference,
-            params,
-        )?;
-        let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
-        flat.copy_from_slice(grad.as_flattened());
-        Ok(flat)
-    }
-    ///Solves one step: solves the QP of the linear model exactly. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    pub fn solve(
-        &mut self,
-        state: &MassSpringState<T>,
-        reference: &MassSpringReference<T>,
-        params: &MassSpringParams<T>,
-    ) -> Result<MassSpringStep<T>, ::mpc_runtime::mpc::SolveError> {
-        self.solver
-            .solve_once(::mpc_runtime::mpc::WarmStart::Shift, state, reference, params)
-            .map(::mpc_runtime::__private::step)
-    }
-}
-#[allow(clippy::identity_op)]
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ::mpc_runtime::mpc::Controller<T>
-for MassSpring<T> {
-    fn solve_flat(
-        &mut self,
-        a: &::mpc_runtime::mpc::Arguments<'_, T>,
-        decision: &mut [T],
-    ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
-        let lengths = [
-            (a.state.len(), 2usize),
-            (a.track.len(), 15usize),
-            (a.input_reference.len(), 1usize),
-            (a.previous_input.len(), 1usize),
-            (a.params.len(), 2usize),
-            (decision.len(), 48usize),
-        ];
-        if lengths.iter().any(|(got, want)| got != want) {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        let reference = MassSpringReference {
-            track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
-                a.track[k * 1usize + c]
-            })),
-            input: MassSpringInput::from_array(
-                ::core::array::from_fn(|i| a.input_reference[i]),
-            ),
-            previous_input: MassSpringInput::from_array(
-                ::core::array::from_fn(|i| a.previous_input[i]),
-            ),
-        };
-        let state = MassSpringState::from_array(::core::array::from_fn(|i| a.state[i]));
-        let params = MassSpringParams::from_scalars(
-            ::core::array::from_fn(|i| a.params[i]),
-        );
-        if !a.arrays.is_empty() {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        let step = self.solve(&state, &reference, &params)?;
-        for (j, m) in step.moves.iter().enumerate() {
-            for (i, v) in m.to_array().iter().enumerate() {
-                decision[j * 1usize + i] = *v;
-            }
-        }
-        for (s, v) in step.slacks.iter().enumerate() {
-            decision[3usize + s] = *v;
-        }
-        Ok(::mpc_runtime::mpc::Outcome {
-            status: step.status,
-            iterations: step.iterations,
-            qp_iterations: step.qp_iterations,
-            kkt_residual: step.kkt_residual,
-            objective: step.objective,
-            step_length: step.step_length,
-        })
-    }
-    fn set_moves_flat(
-        &mut self,
-        moves: &[T],
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
-        if moves.len() != 3usize {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        self.solver
-            .set_start(
+            Ok((
+                cost,
                 ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
-                    moves[j * 1usize + i]
+                    grad[j * 1usize + i]
                 })),
+            ))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 1usize]; 3usize],
+            state: &MassSpringState<T>,
+            reference: &MassSpringReference<T>,
+            params: &MassSpringParams<T>,
+        ) -> (T, [[T; 2usize]; 15usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize];
+            for k in 0..15usize {
+                x = MassSpring::step(&x, &moves[k.min(2usize)], &p);
+                states[k] = x;
+                let obs = MassSpring::observed(&x, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let v = -p[1usize] - obs[1usize];
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
+                }
+                let v = obs[1usize] - p[1usize];
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
+                }
+                let v = obs[2usize] - T::constant(1.5);
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(50.0) * v + T::constant(0.5) * v * v;
+                }
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.05) * e * e + T::constant(0.01) * d * d;
+            }
+            (cost, states)
+        }
+        fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, 48usize>> {
+            Some(&self.factor)
+        }
+        fn states(&self) -> [[T; 2usize]; 15usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl MassSpring {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 556usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 729usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 408usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = true;
+        /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`: the moves' block.
+        const FACTOR: [[f64; 3usize]; 3usize] = [
+            [2.0851921298127216f64, 0f64, 0f64],
+            [-0.6085710605613984f64, 2.2419643134016733f64, 0f64],
+            [-1.2960147413745229f64, -1.1418521276878462f64, 0.9268901343485071f64],
+        ];
+        /// The slacks' diagonal of `L^-1`: per soft side, its stages and their value.
+        const SLACK_FACTOR: &[(usize, f64)] = &[
+            (15usize, 0.7071067811865475f64),
+            (15usize, 0.7071067811865475f64),
+            (15usize, 1f64),
+        ];
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for MassSpring<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private::Solver::new(
+                    MassSpringKernels::default(),
+                ),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [MassSpringInput<T>; 3usize] {
+            self.solver.moves().map(MassSpringInput::from_array)
+        }
+        ///The moves the next solve would start from (a linear model's solve does not use them): the last answer's, or what [`Self::set_moves`] set.
+        pub fn start_moves(&self) -> [MassSpringInput<T>; 3usize] {
+            self.solver.start_moves().map(MassSpringInput::from_array)
+        }
+        ///Sets the moves the next solve starts from (a linear model's solve does not use them).
+        pub fn set_moves(&mut self, moves: &[MassSpringInput<T>; 3usize]) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 48usize, 45usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &MassSpringState<T>,
+            moves: &[[T; 1usize]; 3usize],
+            reference: &MassSpringReference<T>,
+            params: &MassSpringParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 48usize, 45usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &MassSpringState<T>,
+            moves: &[[T; 1usize]; 3usize],
+            reference: &MassSpringReference<T>,
+            params: &MassSpringParams<T>,
+        ) -> T {
+            <MassSpringKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                1usize,
+                3usize,
+                48usize,
+                45usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &MassSpringState<T>,
+            moves: &[[T; 1usize]; 3usize],
+            reference: &MassSpringReference<T>,
+            params: &MassSpringParams<T>,
+        ) -> Result<[T; 3usize], ::mpc_runtime::mpc::SolveError> {
+            <MassSpringKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                1usize,
+                3usize,
+                48usize,
+                45usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <MassSpringKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                1usize,
+                3usize,
+                48usize,
+                45usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        ///Solves one step: solves the QP of the linear model exactly. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &MassSpringState<T>,
+            reference: &MassSpringReference<T>,
+            params: &MassSpringParams<T>,
+        ) -> Result<MassSpringStep<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_once(
+                    ::mpc_runtime::mpc::WarmStart::Shift,
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for MassSpring<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 2usize),
+                (a.track.len(), 15usize),
+                (a.input_reference.len(), 1usize),
+                (a.previous_input.len(), 1usize),
+                (a.params.len(), 2usize),
+                (decision.len(), 48usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = MassSpringReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 1usize + c]
+                })),
+                input: MassSpringInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: MassSpringInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = MassSpringState::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
             );
-        Ok(())
+            let params = MassSpringParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 1usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[3usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 3usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 1usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn reset(&mut self) {
+            MassSpring::reset(self)
+        }
     }
-    fn reset(&mut self) {
-        MassSpring::reset(self)
-    }
-}
+};

@@ -21,89 +21,22 @@ pub struct MassSpringDamper<T = f64> {
 ///The states of [`MassSpringDamper`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct MassSpringDamperState<S = f64> {
-    #[allow(missing_docs)]
+    ///State `p`.
     pub p: S,
-    #[allow(missing_docs)]
+    ///State `v`.
     pub v: S,
-}
-impl<S: Copy> MassSpringDamperState<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 2usize] {
-        [self.p, self.v]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 2usize]) -> Self {
-        Self {
-            p: values[0usize],
-            v: values[1usize],
-        }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for MassSpringDamperState<S> {
-    fn to_array(&self) -> [S; 2usize] {
-        MassSpringDamperState::to_array(self)
-    }
-    fn from_array(values: [S; 2usize]) -> Self {
-        MassSpringDamperState::from_array(values)
-    }
 }
 ///The inputs of [`MassSpringDamper`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct MassSpringDamperInput<S = f64> {
-    #[allow(missing_docs)]
+    ///Input `f`.
     pub f: S,
-}
-impl<S: Copy> MassSpringDamperInput<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 1usize] {
-        [self.f]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 1usize]) -> Self {
-        Self { f: values[0usize] }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 1usize> for MassSpringDamperInput<S> {
-    fn to_array(&self) -> [S; 1usize] {
-        MassSpringDamperInput::to_array(self)
-    }
-    fn from_array(values: [S; 1usize]) -> Self {
-        MassSpringDamperInput::from_array(values)
-    }
 }
 ///The run-time parameters of [`MassSpringDamper`], given at each solve.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MassSpringDamperParams<S = f64> {
     #[doc(hidden)]
     pub _scalar: ::core::marker::PhantomData<S>,
-}
-impl<S: Copy + Default> Default for MassSpringDamperParams<S> {
-    fn default() -> Self {
-        Self {
-            _scalar: ::core::marker::PhantomData,
-        }
-    }
-}
-impl<S: Copy> MassSpringDamperParams<S> {
-    /// The scalar parameters in declaration order.
-    pub fn scalars(&self) -> [S; 0usize] {
-        []
-    }
-}
-impl<S: Copy + Default> MassSpringDamperParams<S> {
-    /// Parameters with these scalars (in declaration order) and empty arrays.
-    #[allow(unused_variables)]
-    pub fn from_scalars(values: [S; 0usize]) -> Self {
-        Self { ..Default::default() }
-    }
-}
-impl<S: ::mpc_runtime::Real> MassSpringDamperParams<S> {
-    /// Whether every scalar and every entry in use is finite.
-    pub fn is_finite(&self) -> bool {
-        self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
-    }
 }
 ///What [`MassSpringDamper`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..30`), over the columns `[p, v]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -115,24 +48,6 @@ pub struct MassSpringDamperReference<S = f64> {
     /// The input applied before this step: the increments' starting point.
     pub previous_input: MassSpringDamperInput<S>,
 }
-impl<S: Copy + Default> Default for MassSpringDamperReference<S> {
-    fn default() -> Self {
-        Self {
-            track: [[S::default(); 2usize]; 30usize],
-            input: Default::default(),
-            previous_input: Default::default(),
-        }
-    }
-}
-impl<S: Copy + Default> MassSpringDamperReference<S> {
-    /// The same reference row at every stage.
-    pub fn constant(row: [S; 2usize]) -> Self {
-        Self {
-            track: [row; 30usize],
-            ..Default::default()
-        }
-    }
-}
 ///The answer of [`MassSpringDamper::solve`].
 pub type MassSpringDamperStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
@@ -141,183 +56,6 @@ pub type MassSpringDamperStep<T = f64> = ::mpc_runtime::mpc::Step<
     4usize,
     60usize,
 >;
-impl MassSpringDamper {
-    /// Number of states.
-    pub const STATES: usize = 2usize;
-    /// Number of inputs.
-    pub const INPUTS: usize = 1usize;
-    /// Number of scalar run-time parameters.
-    pub const PARAMS: usize = 0usize;
-    /// Prediction horizon `Np`.
-    pub const HORIZON: usize = 30usize;
-    /// Control moves `Nc` (the last one held to `Np`).
-    pub const MOVES: usize = 4usize;
-    /// Columns of the reference window.
-    pub const REFERENCE: usize = 2usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 0usize;
-    /// Slack variables (one per soft bound, side and stage).
-    pub const SLACKS: usize = 60usize;
-    /// Variables of the condensed QP: the moves, then the slacks.
-    pub const QP_VARIABLES: usize = 64usize;
-    /// General rows of the condensed QP: the soft rows, then the increment rows.
-    pub const QP_ROWS: usize = 60usize;
-    ///The declared continuous dynamics: `x' = f(x, u, p)`.
-    #[allow(unused_variables, clippy::all)]
-    pub fn dynamics<S: ::mpc_runtime::Scalar>(
-        x: &[S; 2usize],
-        u: &[S; 1usize],
-        p: &[S; 0usize],
-    ) -> [S; 2usize] {
-        let t1: S = x[1];
-        let t8: S = u[0] - x[0] * S::constant(4.0) - t1 * S::constant(0.8);
-        [t1, t8]
-    }
-    /// The discrete model over one sample: the declared dynamics, discretised.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn step<S: ::mpc_runtime::Scalar>(
-        x: &[S; 2usize],
-        u: &[S; 1usize],
-        p: &[S; 0usize],
-    ) -> [S; 2usize] {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        let t2: S = u[0];
-        let t8: S = t2 - t0 * S::constant(4.0) - t1 * S::constant(0.8);
-        let t14: S = t1 + t8 * S::constant(0.025);
-        let t18: S = t2 - S::constant(4.0) * (t0 + t1 * S::constant(0.025))
-            - S::constant(0.8) * t14;
-        let t22: S = t1 + S::constant(0.025) * t18;
-        let t26: S = t2 - S::constant(4.0) * (t0 + S::constant(0.025) * t14)
-            - S::constant(0.8) * t22;
-        let t31: S = t1 + t26 * S::constant(0.05);
-        let t43: S = t0
-            + (t31 + (t1 + (t14 + t22) * S::constant(2.0)))
-                * S::constant(0.008333333333333333);
-        let t49: S = t1
-            + S::constant(0.008333333333333333)
-                * (t2 - S::constant(4.0) * (t0 + t22 * S::constant(0.05))
-                    - S::constant(0.8) * t31 + (t8 + S::constant(2.0) * (t18 + t26)));
-        [t43, t49]
-    }
-    /// The declared outputs.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn outputs<S: ::mpc_runtime::Scalar>(
-        x: &[S; 2usize],
-        p: &[S; 0usize],
-    ) -> [S; 0usize] {
-        []
-    }
-    ///The step and its Jacobian's 0 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn linearize<S: ::mpc_runtime::Scalar>(
-        x: &[S; 2usize],
-        u: &[S; 1usize],
-        p: &[S; 0usize],
-    ) -> ([S; 2usize], [S; 0usize]) {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        let t2: S = u[0];
-        let t8: S = t2 - t0 * S::constant(4.0) - t1 * S::constant(0.8);
-        let t14: S = t1 + t8 * S::constant(0.025);
-        let t18: S = t2 - S::constant(4.0) * (t0 + t1 * S::constant(0.025))
-            - S::constant(0.8) * t14;
-        let t22: S = t1 + S::constant(0.025) * t18;
-        let t26: S = t2 - S::constant(4.0) * (t0 + S::constant(0.025) * t14)
-            - S::constant(0.8) * t22;
-        let t31: S = t1 + t26 * S::constant(0.05);
-        let t43: S = t0
-            + (t31 + (t1 + (t14 + t22) * S::constant(2.0)))
-                * S::constant(0.008333333333333333);
-        let t49: S = t1
-            + S::constant(0.008333333333333333)
-                * (t2 - S::constant(4.0) * (t0 + t22 * S::constant(0.05))
-                    - S::constant(0.8) * t31 + (t8 + S::constant(2.0) * (t18 + t26)));
-        ([t43, t49], [])
-    }
-    ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn observe<S: ::mpc_runtime::Scalar>(
-        x: &[S; 2usize],
-        p: &[S; 0usize],
-    ) -> ([S; 2usize], [S; 0usize]) {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        ([t0, t1], [])
-    }
-    /// The observed quantities alone (what the objective needs).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn observed<S: ::mpc_runtime::Scalar>(
-        x: &[S; 2usize],
-        p: &[S; 0usize],
-    ) -> [S; 2usize] {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        [t0, t1]
-    }
-}
-impl<T> ::mpc_runtime::mpc::Model for MassSpringDamper<T> {
-    const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
-        name: "MassSpringDamper",
-        states: &["p", "v"],
-        inputs: &["f"],
-        params: &[],
-        outputs: &[],
-        prediction: 30usize,
-        control: 4usize,
-        reference: &[
-            ::mpc_runtime::mpc::Quantity::State(0usize),
-            ::mpc_runtime::mpc::Quantity::State(1usize),
-        ],
-        track: &[(::mpc_runtime::mpc::Quantity::State(0usize), 50f64)],
-        terminal: &[
-            (::mpc_runtime::mpc::Quantity::State(0usize), 100f64),
-            (::mpc_runtime::mpc::Quantity::State(1usize), 10f64),
-        ],
-        input_weight: &[0.01f64],
-        input_rate_weight: &[0.05f64],
-        bounds: &[
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
-                lower: ::mpc_runtime::mpc::Limit::Constant(-3f64),
-                upper: ::mpc_runtime::mpc::Limit::Constant(3f64),
-                soft: None,
-            },
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::State(1usize),
-                lower: ::mpc_runtime::mpc::Limit::Constant(-0.8f64),
-                upper: ::mpc_runtime::mpc::Limit::Constant(0.8f64),
-                soft: Some(200f64),
-            },
-        ],
-        penalties: &[],
-        arrays: &[],
-        mode: ::mpc_runtime::mpc::Mode::Qp,
-        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
-    };
-    fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
-        let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
-        let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
-        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-        next.copy_from_slice(&MassSpringDamper::step(&x, &u, &p));
-    }
-    fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
-        let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-        y.copy_from_slice(&MassSpringDamper::outputs(&x, &p));
-    }
-    #[allow(unused_variables)]
-    fn penalty<S: ::mpc_runtime::Scalar>(j: usize, x: &[S], p: &[S], entry: &[S]) -> S {
-        let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-        panic!("{} has no penalty {j}", "MassSpringDamper")
-    }
-}
 ///The kernels of [`MassSpringDamper`]'s problem and their workspace.
 #[derive(Clone, Debug)]
 struct MassSpringDamperKernels<T> {
@@ -328,1176 +66,1456 @@ struct MassSpringDamperKernels<T> {
     offset: [T; 60usize],
     factor: ::mpc_runtime::qp::QpFactor<T, 64usize>,
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-for MassSpringDamperKernels<T> {
-    fn default() -> Self {
-        Self {
-            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 31usize],
-            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
-            obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 30usize],
-            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
-            offset: [<T as ::mpc_runtime::Real>::ZERO; 60usize],
-            factor: ::mpc_runtime::__private::block_factor(
-                &MassSpringDamper::FACTOR,
-                MassSpringDamper::SLACK_FACTOR,
-            ),
-        }
-    }
-}
 #[allow(clippy::all, unused_variables, unused_mut)]
-impl<
-    T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-> ::mpc_runtime::__private::Kernels<T, 1usize, 4usize, 64usize, 60usize>
-for MassSpringDamperKernels<T> {
-    type State = MassSpringDamperState<T>;
-    type Reference = MassSpringDamperReference<T>;
-    type Params = MassSpringDamperParams<T>;
-    type States = [[T; 2usize]; 30usize];
-    const LINEARIZATION_OPERATIONS: usize = MassSpringDamper::GENERATED_OPERATIONS;
-    const GRADIENT_OPERATIONS: usize = MassSpringDamper::GRADIENT_OPERATIONS;
-    const OBJECTIVE_OPERATIONS: usize = MassSpringDamper::OBJECTIVE_OPERATIONS;
-    fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 64usize, 60usize>) {
-        qp.h[0][0] = T::constant(0.802037857634591);
-        qp.h[1][0] = T::constant(0.48008281907086053);
-        qp.h[0][1] = T::constant(0.48008281907086053);
-        qp.h[1][1] = T::constant(0.8035336690164191);
-        qp.h[2][0] = T::constant(0.5727509208788999);
-        qp.h[0][2] = T::constant(0.5727509208788999);
-        qp.h[2][1] = T::constant(0.48133270592142413);
-        qp.h[1][2] = T::constant(0.48133270592142413);
-        qp.h[2][2] = T::constant(0.8043385083748305);
-        qp.h[3][0] = T::constant(5.955403928742563);
-        qp.h[0][3] = T::constant(5.955403928742563);
-        qp.h[3][1] = T::constant(6.479903884705138);
-        qp.h[1][3] = T::constant(6.479903884705138);
-        qp.h[3][2] = T::constant(6.859751704701009);
-        qp.h[2][3] = T::constant(6.859751704701009);
-        qp.h[3][3] = T::constant(151.7101884125776);
-        qp.a[0 + 0][0] = T::constant(0.04893153333333333);
-        qp.a[0 + 0][1] = T::constant(0.0);
-        qp.a[0 + 0][2] = T::constant(0.0);
-        qp.a[0 + 0][3] = T::constant(0.0);
-        qp.a[30 + 0][0] = T::constant(0.04893153333333333);
-        qp.a[30 + 0][1] = T::constant(0.0);
-        qp.a[30 + 0][2] = T::constant(0.0);
-        qp.a[30 + 0][3] = T::constant(0.0);
-        qp.a[0 + 1][0] = T::constant(0.0465336487616969);
-        qp.a[0 + 1][1] = T::constant(0.04893153333333333);
-        qp.a[0 + 1][2] = T::constant(0.0);
-        qp.a[0 + 1][3] = T::constant(0.0);
-        qp.a[30 + 1][0] = T::constant(0.0465336487616969);
-        qp.a[30 + 1][1] = T::constant(0.04893153333333333);
-        qp.a[30 + 1][2] = T::constant(0.0);
-        qp.a[30 + 1][3] = T::constant(0.0);
-        qp.a[0 + 2][0] = T::constant(0.04377401419856881);
-        qp.a[0 + 2][1] = T::constant(0.0465336487616969);
-        qp.a[0 + 2][2] = T::constant(0.04893153333333333);
-        qp.a[0 + 2][3] = T::constant(0.0);
-        qp.a[30 + 2][0] = T::constant(0.04377401419856881);
-        qp.a[30 + 2][1] = T::constant(0.0465336487616969);
-        qp.a[30 + 2][2] = T::constant(0.04893153333333333);
-        qp.a[30 + 2][3] = T::constant(0.0);
-        qp.a[0 + 3][0] = T::constant(0.0406938431542533);
-        qp.a[0 + 3][1] = T::constant(0.04377401419856881);
-        qp.a[0 + 3][2] = T::constant(0.0465336487616969);
-        qp.a[0 + 3][3] = T::constant(0.04893153333333333);
-        qp.a[30 + 3][0] = T::constant(0.0406938431542533);
-        qp.a[30 + 3][1] = T::constant(0.04377401419856881);
-        qp.a[30 + 3][2] = T::constant(0.0465336487616969);
-        qp.a[30 + 3][3] = T::constant(0.04893153333333333);
-        qp.a[0 + 4][0] = T::constant(0.03733587262211058);
-        qp.a[0 + 4][1] = T::constant(0.0406938431542533);
-        qp.a[0 + 4][2] = T::constant(0.04377401419856881);
-        qp.a[0 + 4][3] = T::constant(0.09546518209503023);
-        qp.a[30 + 4][0] = T::constant(0.03733587262211058);
-        qp.a[30 + 4][1] = T::constant(0.0406938431542533);
-        qp.a[30 + 4][2] = T::constant(0.04377401419856881);
-        qp.a[30 + 4][3] = T::constant(0.09546518209503023);
-        qp.a[0 + 5][0] = T::constant(0.03374388475625028);
-        qp.a[0 + 5][1] = T::constant(0.03733587262211058);
-        qp.a[0 + 5][2] = T::constant(0.0406938431542533);
-        qp.a[0 + 5][3] = T::constant(0.13923919629359904);
-        qp.a[30 + 5][0] = T::constant(0.03374388475625028);
-        qp.a[30 + 5][1] = T::constant(0.03733587262211058);
-        qp.a[30 + 5][2] = T::constant(0.0406938431542533);
-        qp.a[30 + 5][3] = T::constant(0.13923919629359904);
-        qp.a[0 + 6][0] = T::constant(0.029962237067660862);
-        qp.a[0 + 6][1] = T::constant(0.03374388475625028);
-        qp.a[0 + 6][2] = T::constant(0.03733587262211058);
-        qp.a[0 + 6][3] = T::constant(0.17993303944785233);
-        qp.a[30 + 6][0] = T::constant(0.029962237067660862);
-        qp.a[30 + 6][1] = T::constant(0.03374388475625028);
-        qp.a[30 + 6][2] = T::constant(0.03733587262211058);
-        qp.a[30 + 6][3] = T::constant(0.17993303944785233);
-        qp.a[0 + 7][0] = T::constant(0.026035405406239772);
-        qp.a[0 + 7][1] = T::constant(0.029962237067660862);
-        qp.a[0 + 7][2] = T::constant(0.03374388475625028);
-        qp.a[0 + 7][3] = T::constant(0.2172689120699629);
-        qp.a[30 + 7][0] = T::constant(0.026035405406239772);
-        qp.a[30 + 7][1] = T::constant(0.029962237067660862);
-        qp.a[30 + 7][2] = T::constant(0.03374388475625028);
-        qp.a[30 + 7][3] = T::constant(0.2172689120699629);
-        qp.a[0 + 8][0] = T::constant(0.022007543703629086);
-        qp.a[0 + 8][1] = T::constant(0.026035405406239772);
-        qp.a[0 + 8][2] = T::constant(0.029962237067660862);
-        qp.a[0 + 8][3] = T::constant(0.2510127968262132);
-        qp.a[30 + 8][0] = T::constant(0.022007543703629086);
-        qp.a[30 + 8][1] = T::constant(0.026035405406239772);
-        qp.a[30 + 8][2] = T::constant(0.029962237067660862);
-        qp.a[30 + 8][3] = T::constant(0.2510127968262132);
-        qp.a[0 + 9][0] = T::constant(0.01792206413174054);
-        qp.a[0 + 9][1] = T::constant(0.022007543703629086);
-        qp.a[0 + 9][2] = T::constant(0.026035405406239772);
-        qp.a[0 + 9][3] = T::constant(0.28097503389387407);
-        qp.a[30 + 9][0] = T::constant(0.01792206413174054);
-        qp.a[30 + 9][1] = T::constant(0.022007543703629086);
-        qp.a[30 + 9][2] = T::constant(0.026035405406239772);
-        qp.a[30 + 9][3] = T::constant(0.28097503389387407);
-        qp.a[0 + 10][0] = T::constant(0.013821240988583519);
-        qp.a[0 + 10][1] = T::constant(0.01792206413174054);
-        qp.a[0 + 10][2] = T::constant(0.022007543703629086);
-        qp.a[0 + 10][3] = T::constant(0.30701043930011385);
-        qp.a[30 + 10][0] = T::constant(0.013821240988583519);
-        qp.a[30 + 10][1] = T::constant(0.01792206413174054);
-        qp.a[30 + 10][2] = T::constant(0.022007543703629086);
-        qp.a[30 + 10][3] = T::constant(0.30701043930011385);
-        qp.a[0 + 11][0] = T::constant(0.0097458412607637);
-        qp.a[0 + 11][1] = T::constant(0.013821240988583519);
-        qp.a[0 + 11][2] = T::constant(0.01792206413174054);
-        qp.a[0 + 11][3] = T::constant(0.3290179830037429);
-        qp.a[30 + 11][0] = T::constant(0.0097458412607637);
-        qp.a[30 + 11][1] = T::constant(0.013821240988583519);
-        qp.a[30 + 11][2] = T::constant(0.01792206413174054);
-        qp.a[30 + 11][3] = T::constant(0.3290179830037429);
-        qp.a[0 + 12][0] = T::constant(0.005734784435090292);
-        qp.a[0 + 12][1] = T::constant(0.0097458412607637);
-        qp.a[0 + 12][2] = T::constant(0.013821240988583519);
-        qp.a[0 + 12][3] = T::constant(0.34694004713548343);
-        qp.a[30 + 12][0] = T::constant(0.005734784435090292);
-        qp.a[30 + 12][1] = T::constant(0.0097458412607637);
-        qp.a[30 + 12][2] = T::constant(0.013821240988583519);
-        qp.a[30 + 12][3] = T::constant(0.34694004713548343);
-        qp.a[0 + 13][0] = T::constant(0.0018248337443842436);
-        qp.a[0 + 13][1] = T::constant(0.005734784435090292);
-        qp.a[0 + 13][2] = T::constant(0.0097458412607637);
-        qp.a[0 + 13][3] = T::constant(0.36076128812406694);
-        qp.a[30 + 13][0] = T::constant(0.0018248337443842436);
-        qp.a[30 + 13][1] = T::constant(0.005734784435090292);
-        qp.a[30 + 13][2] = T::constant(0.0097458412607637);
-        qp.a[30 + 13][3] = T::constant(0.36076128812406694);
-        qp.a[0 + 14][0] = T::constant(-0.0019496793609797994);
-        qp.a[0 + 14][1] = T::constant(0.0018248337443842436);
-        qp.a[0 + 14][2] = T::constant(0.005734784435090292);
-        qp.a[0 + 14][3] = T::constant(0.3705071293848306);
-        qp.a[30 + 14][0] = T::constant(-0.0019496793609797994);
-        qp.a[30 + 14][1] = T::constant(0.0018248337443842436);
-        qp.a[30 + 14][2] = T::constant(0.005734784435090292);
-        qp.a[30 + 14][3] = T::constant(0.3705071293848306);
-        qp.a[0 + 15][0] = T::constant(-0.005557096119939996);
-        qp.a[0 + 15][1] = T::constant(-0.0019496793609797994);
-        qp.a[0 + 15][2] = T::constant(0.0018248337443842436);
-        qp.a[0 + 15][3] = T::constant(0.3762419138199209);
-        qp.a[30 + 15][0] = T::constant(-0.005557096119939996);
-        qp.a[30 + 15][1] = T::constant(-0.0019496793609797994);
-        qp.a[30 + 15][2] = T::constant(0.0018248337443842436);
-        qp.a[30 + 15][3] = T::constant(0.3762419138199209);
-        qp.a[0 + 16][0] = T::constant(-0.008968635743996482);
-        qp.a[0 + 16][1] = T::constant(-0.005557096119939996);
-        qp.a[0 + 16][2] = T::constant(-0.0019496793609797994);
-        qp.a[0 + 16][3] = T::constant(0.37806674756430514);
-        qp.a[30 + 16][0] = T::constant(-0.008968635743996482);
-        qp.a[30 + 16][1] = T::constant(-0.005557096119939996);
-        qp.a[30 + 16][2] = T::constant(-0.0019496793609797994);
-        qp.a[30 + 16][3] = T::constant(0.37806674756430514);
-        qp.a[0 + 17][0] = T::constant(-0.012158564463021514);
-        qp.a[0 + 17][1] = T::constant(-0.008968635743996482);
-        qp.a[0 + 17][2] = T::constant(-0.005557096119939996);
-        qp.a[0 + 17][3] = T::constant(0.37611706820332536);
-        qp.a[30 + 17][0] = T::constant(-0.012158564463021514);
-        qp.a[30 + 17][1] = T::constant(-0.008968635743996482);
-        qp.a[30 + 17][2] = T::constant(-0.005557096119939996);
-        qp.a[30 + 17][3] = T::constant(0.37611706820332536);
-        qp.a[0 + 18][0] = T::constant(-0.015104328098803348);
-        qp.a[0 + 18][1] = T::constant(-0.012158564463021514);
-        qp.a[0 + 18][2] = T::constant(-0.008968635743996482);
-        qp.a[0 + 18][3] = T::constant(0.37055997208338537);
-        qp.a[30 + 18][0] = T::constant(-0.015104328098803348);
-        qp.a[30 + 18][1] = T::constant(-0.012158564463021514);
-        qp.a[30 + 18][2] = T::constant(-0.008968635743996482);
-        qp.a[30 + 18][3] = T::constant(0.37055997208338537);
-        qp.a[0 + 19][0] = T::constant(-0.0177866482979305);
-        qp.a[0 + 19][1] = T::constant(-0.015104328098803348);
-        qp.a[0 + 19][2] = T::constant(-0.012158564463021514);
-        qp.a[0 + 19][3] = T::constant(0.3615913363393889);
-        qp.a[30 + 19][0] = T::constant(-0.0177866482979305);
-        qp.a[30 + 19][1] = T::constant(-0.015104328098803348);
-        qp.a[30 + 19][2] = T::constant(-0.012158564463021514);
-        qp.a[30 + 19][3] = T::constant(0.3615913363393889);
-        qp.a[0 + 20][0] = T::constant(-0.020189582906399925);
-        qp.a[0 + 20][1] = T::constant(-0.0177866482979305);
-        qp.a[0 + 20][2] = T::constant(-0.015104328098803348);
-        qp.a[0 + 20][3] = T::constant(0.3494327718763674);
-        qp.a[30 + 20][0] = T::constant(-0.020189582906399925);
-        qp.a[30 + 20][1] = T::constant(-0.0177866482979305);
-        qp.a[30 + 20][2] = T::constant(-0.015104328098803348);
-        qp.a[30 + 20][3] = T::constant(0.3494327718763674);
-        qp.a[0 + 21][0] = T::constant(-0.022300551300630765);
-        qp.a[0 + 21][1] = T::constant(-0.020189582906399925);
-        qp.a[0 + 21][2] = T::constant(-0.0177866482979305);
-        qp.a[0 + 21][3] = T::constant(0.33432844377756404);
-        qp.a[30 + 21][0] = T::constant(-0.022300551300630765);
-        qp.a[30 + 21][1] = T::constant(-0.020189582906399925);
-        qp.a[30 + 21][2] = T::constant(-0.0177866482979305);
-        qp.a[30 + 21][3] = T::constant(0.33432844377756404);
-        qp.a[0 + 22][0] = T::constant(-0.0241103258008544);
-        qp.a[0 + 22][1] = T::constant(-0.022300551300630765);
-        qp.a[0 + 22][2] = T::constant(-0.020189582906399925);
-        qp.a[0 + 22][3] = T::constant(0.3165417954796335);
-        qp.a[30 + 22][0] = T::constant(-0.0241103258008544);
-        qp.a[30 + 22][1] = T::constant(-0.022300551300630765);
-        qp.a[30 + 22][2] = T::constant(-0.020189582906399925);
-        qp.a[30 + 22][3] = T::constant(0.3165417954796335);
-        qp.a[0 + 23][0] = T::constant(-0.02561299058090667);
-        qp.a[0 + 23][1] = T::constant(-0.0241103258008544);
-        qp.a[0 + 23][2] = T::constant(-0.022300551300630765);
-        qp.a[0 + 23][3] = T::constant(0.2963522125732336);
-        qp.a[30 + 23][0] = T::constant(-0.02561299058090667);
-        qp.a[30 + 23][1] = T::constant(-0.0241103258008544);
-        qp.a[30 + 23][2] = T::constant(-0.022300551300630765);
-        qp.a[30 + 23][3] = T::constant(0.2963522125732336);
-        qp.a[0 + 24][0] = T::constant(-0.026805869751358888);
-        qp.a[0 + 24][1] = T::constant(-0.02561299058090667);
-        qp.a[0 + 24][2] = T::constant(-0.0241103258008544);
-        qp.a[0 + 24][3] = T::constant(0.27405166127260283);
-        qp.a[30 + 24][0] = T::constant(-0.026805869751358888);
-        qp.a[30 + 24][1] = T::constant(-0.02561299058090667);
-        qp.a[30 + 24][2] = T::constant(-0.0241103258008544);
-        qp.a[30 + 24][3] = T::constant(0.27405166127260283);
-        qp.a[0 + 25][0] = T::constant(-0.02768942652910133);
-        qp.a[0 + 25][1] = T::constant(-0.026805869751358888);
-        qp.a[0 + 25][2] = T::constant(-0.02561299058090667);
-        qp.a[0 + 25][3] = T::constant(0.2499413354717484);
-        qp.a[30 + 25][0] = T::constant(-0.02768942652910133);
-        qp.a[30 + 25][1] = T::constant(-0.026805869751358888);
-        qp.a[30 + 25][2] = T::constant(-0.02561299058090667);
-        qp.a[30 + 25][3] = T::constant(0.2499413354717484);
-        qp.a[0 + 26][0] = T::constant(-0.028267135614671608);
-        qp.a[0 + 26][1] = T::constant(-0.02768942652910133);
-        qp.a[0 + 26][2] = T::constant(-0.026805869751358888);
-        qp.a[0 + 26][3] = T::constant(0.22432834489084172);
-        qp.a[30 + 26][0] = T::constant(-0.028267135614671608);
-        qp.a[30 + 26][1] = T::constant(-0.02768942652910133);
-        qp.a[30 + 26][2] = T::constant(-0.026805869751358888);
-        qp.a[30 + 26][3] = T::constant(0.22432834489084172);
-        qp.a[0 + 27][0] = T::constant(-0.028545331077859313);
-        qp.a[0 + 27][1] = T::constant(-0.028267135614671608);
-        qp.a[0 + 27][2] = T::constant(-0.02768942652910133);
-        qp.a[0 + 27][3] = T::constant(0.19752247513948284);
-        qp.a[30 + 27][0] = T::constant(-0.028545331077859313);
-        qp.a[30 + 27][1] = T::constant(-0.028267135614671608);
-        qp.a[30 + 27][2] = T::constant(-0.02768942652910133);
-        qp.a[30 + 27][3] = T::constant(0.19752247513948284);
-        qp.a[0 + 28][0] = T::constant(-0.02853303220179662);
-        qp.a[0 + 28][1] = T::constant(-0.028545331077859313);
-        qp.a[0 + 28][2] = T::constant(-0.028267135614671608);
-        qp.a[0 + 28][3] = T::constant(0.1698330486103815);
-        qp.a[30 + 28][0] = T::constant(-0.02853303220179662);
-        qp.a[30 + 28][1] = T::constant(-0.028545331077859313);
-        qp.a[30 + 28][2] = T::constant(-0.028267135614671608);
-        qp.a[30 + 28][3] = T::constant(0.1698330486103815);
-        qp.a[0 + 29][0] = T::constant(-0.028241749855555744);
-        qp.a[0 + 29][1] = T::constant(-0.02853303220179662);
-        qp.a[0 + 29][2] = T::constant(-0.028545331077859313);
-        qp.a[0 + 29][3] = T::constant(0.1415659129957099);
-        qp.a[30 + 29][0] = T::constant(-0.028241749855555744);
-        qp.a[30 + 29][1] = T::constant(-0.02853303220179662);
-        qp.a[30 + 29][2] = T::constant(-0.028545331077859313);
-        qp.a[30 + 29][3] = T::constant(0.1415659129957099);
-        for k in 0..30usize {
-            let (v, r) = (4usize + 0usize + k, 0usize + k);
-            qp.h[v][v] = T::constant(4.0);
-            qp.g[v] = T::constant(200.0);
-            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            qp.a[r][v] = T::constant(1.0);
+const _: () = {
+    impl<S: Copy> MassSpringDamperState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 2usize] {
+            [self.p, self.v]
         }
-        for k in 0..30usize {
-            let (v, r) = (4usize + 30usize + k, 30usize + k);
-            qp.h[v][v] = T::constant(4.0);
-            qp.g[v] = T::constant(200.0);
-            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            qp.a[r][v] = T::constant(-1.0);
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 2usize]) -> Self {
+            Self {
+                p: values[0usize],
+                v: values[1usize],
+            }
         }
     }
-    fn check(
-        state: &MassSpringDamperState<T>,
-        reference: &MassSpringDamperReference<T>,
-        params: &MassSpringDamperParams<T>,
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
-        use ::mpc_runtime::mpc::{Argument, SolveError};
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
-        if !finite(&state.to_array()) {
-            return Err(SolveError::NonFinite(Argument::State));
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for MassSpringDamperState<S> {
+        fn to_array(&self) -> [S; 2usize] {
+            MassSpringDamperState::to_array(self)
         }
-        if !reference.track.iter().all(|r| finite(r))
-            || !finite(&reference.input.to_array())
-        {
-            return Err(SolveError::NonFinite(Argument::Reference));
+        fn from_array(values: [S; 2usize]) -> Self {
+            MassSpringDamperState::from_array(values)
         }
-        if !finite(&reference.previous_input.to_array()) {
-            return Err(SolveError::NonFinite(Argument::PreviousInput));
-        }
-        if !params.is_finite() {
-            return Err(SolveError::NonFinite(Argument::Params));
-        }
-        Ok(())
     }
-    #[inline(always)]
-    fn linearize(
-        &mut self,
-        moves: &[[T; 1usize]; 4usize],
-        state: &MassSpringDamperState<T>,
-        reference: &MassSpringDamperReference<T>,
-        params: &MassSpringDamperParams<T>,
-    ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+    impl<S: Copy> MassSpringDamperInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 1usize] {
+            [self.f]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 1usize]) -> Self {
+            Self { f: values[0usize] }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 1usize> for MassSpringDamperInput<S> {
+        fn to_array(&self) -> [S; 1usize] {
+            MassSpringDamperInput::to_array(self)
+        }
+        fn from_array(values: [S; 1usize]) -> Self {
+            MassSpringDamperInput::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for MassSpringDamperParams<S> {
+        fn default() -> Self {
+            Self {
+                _scalar: ::core::marker::PhantomData,
+            }
+        }
+    }
+    impl<S: Copy> MassSpringDamperParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 0usize] {
+            []
+        }
+    }
+    impl<S: Copy + Default> MassSpringDamperParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 0usize]) -> Self {
+            Self { ..Default::default() }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> MassSpringDamperParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for MassSpringDamperReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 2usize]; 30usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> MassSpringDamperReference<S> {
+        /// The same reference row at every stage.
+        pub fn constant(row: [S; 2usize]) -> Self {
+            Self {
+                track: [row; 30usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl MassSpringDamper {
+        /// Number of states.
+        pub const STATES: usize = 2usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 1usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 30usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 4usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 2usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 0usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 60usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 64usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 60usize;
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 2usize] {
+            let t1: S = x[1];
+            let t8: S = u[0] - x[0] * S::constant(4.0) - t1 * S::constant(0.8);
+            [t1, t8]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 2usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = u[0];
+            let t8: S = t2 - t0 * S::constant(4.0) - t1 * S::constant(0.8);
+            let t14: S = t1 + t8 * S::constant(0.025);
+            let t18: S = t2 - S::constant(4.0) * (t0 + t1 * S::constant(0.025))
+                - S::constant(0.8) * t14;
+            let t22: S = t1 + S::constant(0.025) * t18;
+            let t26: S = t2 - S::constant(4.0) * (t0 + S::constant(0.025) * t14)
+                - S::constant(0.8) * t22;
+            let t31: S = t1 + t26 * S::constant(0.05);
+            let t43: S = t0
+                + (t31 + (t1 + (t14 + t22) * S::constant(2.0)))
+                    * S::constant(0.008333333333333333);
+            let t49: S = t1
+                + S::constant(0.008333333333333333)
+                    * (t2 - S::constant(4.0) * (t0 + t22 * S::constant(0.05))
+                        - S::constant(0.8) * t31
+                        + (t8 + S::constant(2.0) * (t18 + t26)));
+            [t43, t49]
+        }
+        /// The declared outputs.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 0usize] {
+            []
+        }
+        ///The step and its Jacobian's 0 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> ([S; 2usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = u[0];
+            let t8: S = t2 - t0 * S::constant(4.0) - t1 * S::constant(0.8);
+            let t14: S = t1 + t8 * S::constant(0.025);
+            let t18: S = t2 - S::constant(4.0) * (t0 + t1 * S::constant(0.025))
+                - S::constant(0.8) * t14;
+            let t22: S = t1 + S::constant(0.025) * t18;
+            let t26: S = t2 - S::constant(4.0) * (t0 + S::constant(0.025) * t14)
+                - S::constant(0.8) * t22;
+            let t31: S = t1 + t26 * S::constant(0.05);
+            let t43: S = t0
+                + (t31 + (t1 + (t14 + t22) * S::constant(2.0)))
+                    * S::constant(0.008333333333333333);
+            let t49: S = t1
+                + S::constant(0.008333333333333333)
+                    * (t2 - S::constant(4.0) * (t0 + t22 * S::constant(0.05))
+                        - S::constant(0.8) * t31
+                        + (t8 + S::constant(2.0) * (t18 + t26)));
+            ([t43, t49], [])
+        }
+        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> ([S; 2usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            ([t0, t1], [])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 2usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            [t0, t1]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for MassSpringDamper<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "MassSpringDamper",
+            states: &["p", "v"],
+            inputs: &["f"],
+            params: &[],
+            outputs: &[],
+            prediction: 30usize,
+            control: 4usize,
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::State(0usize),
+                ::mpc_runtime::mpc::Quantity::State(1usize),
+            ],
+            track: &[(::mpc_runtime::mpc::Quantity::State(0usize), 50f64)],
+            terminal: &[
+                (::mpc_runtime::mpc::Quantity::State(0usize), 100f64),
+                (::mpc_runtime::mpc::Quantity::State(1usize), 10f64),
+            ],
+            input_weight: &[0.01f64],
+            input_rate_weight: &[0.05f64],
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-3f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(3f64),
+                    soft: None,
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::State(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-0.8f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(0.8f64),
+                    soft: Some(200f64),
+                },
+            ],
+            penalties: &[],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Qp,
+            warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
         };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..30usize {
-            let u = moves[k.min(3usize)];
-            let next = MassSpringDamper::step(&self.xbar[k], &u, &p);
-            let (obs, obs_jac) = MassSpringDamper::observe(&next, &p);
-            finite_model = finite_model & finite(&next) & finite(&obs)
-                & finite(&obs_jac);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(50.0) * e * e;
-            let v = T::constant(-0.8) - obs[1usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost += T::constant(200.0) * v + T::constant(2.0) * v * v;
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&MassSpringDamper::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+            let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&MassSpringDamper::outputs(&x, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            panic!("{} has no penalty {j}", "MassSpringDamper")
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for MassSpringDamperKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 31usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 30usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
+                offset: [<T as ::mpc_runtime::Real>::ZERO; 60usize],
+                factor: ::mpc_runtime::__private::block_factor(
+                    &MassSpringDamper::FACTOR,
+                    MassSpringDamper::SLACK_FACTOR,
+                ),
             }
-            let v = obs[1usize] - T::constant(0.8);
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost += T::constant(200.0) * v + T::constant(2.0) * v * v;
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private::Kernels<T, 1usize, 4usize, 64usize, 60usize>
+    for MassSpringDamperKernels<T> {
+        type State = MassSpringDamperState<T>;
+        type Reference = MassSpringDamperReference<T>;
+        type Params = MassSpringDamperParams<T>;
+        type States = [[T; 2usize]; 30usize];
+        const LINEARIZATION_OPERATIONS: usize = MassSpringDamper::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = MassSpringDamper::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = MassSpringDamper::OBJECTIVE_OPERATIONS;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 64usize, 60usize>) {
+            qp.h[0][0] = T::constant(0.802037857634591);
+            qp.h[1][0] = T::constant(0.48008281907086053);
+            qp.h[0][1] = T::constant(0.48008281907086053);
+            qp.h[1][1] = T::constant(0.8035336690164191);
+            qp.h[2][0] = T::constant(0.5727509208788999);
+            qp.h[0][2] = T::constant(0.5727509208788999);
+            qp.h[2][1] = T::constant(0.48133270592142413);
+            qp.h[1][2] = T::constant(0.48133270592142413);
+            qp.h[2][2] = T::constant(0.8043385083748305);
+            qp.h[3][0] = T::constant(5.955403928742563);
+            qp.h[0][3] = T::constant(5.955403928742563);
+            qp.h[3][1] = T::constant(6.479903884705138);
+            qp.h[1][3] = T::constant(6.479903884705138);
+            qp.h[3][2] = T::constant(6.859751704701009);
+            qp.h[2][3] = T::constant(6.859751704701009);
+            qp.h[3][3] = T::constant(151.7101884125776);
+            qp.a[0 + 0][0] = T::constant(0.04893153333333333);
+            qp.a[0 + 0][1] = T::constant(0.0);
+            qp.a[0 + 0][2] = T::constant(0.0);
+            qp.a[0 + 0][3] = T::constant(0.0);
+            qp.a[30 + 0][0] = T::constant(0.04893153333333333);
+            qp.a[30 + 0][1] = T::constant(0.0);
+            qp.a[30 + 0][2] = T::constant(0.0);
+            qp.a[30 + 0][3] = T::constant(0.0);
+            qp.a[0 + 1][0] = T::constant(0.0465336487616969);
+            qp.a[0 + 1][1] = T::constant(0.04893153333333333);
+            qp.a[0 + 1][2] = T::constant(0.0);
+            qp.a[0 + 1][3] = T::constant(0.0);
+            qp.a[30 + 1][0] = T::constant(0.0465336487616969);
+            qp.a[30 + 1][1] = T::constant(0.04893153333333333);
+            qp.a[30 + 1][2] = T::constant(0.0);
+            qp.a[30 + 1][3] = T::constant(0.0);
+            qp.a[0 + 2][0] = T::constant(0.04377401419856881);
+            qp.a[0 + 2][1] = T::constant(0.0465336487616969);
+            qp.a[0 + 2][2] = T::constant(0.04893153333333333);
+            qp.a[0 + 2][3] = T::constant(0.0);
+            qp.a[30 + 2][0] = T::constant(0.04377401419856881);
+            qp.a[30 + 2][1] = T::constant(0.0465336487616969);
+            qp.a[30 + 2][2] = T::constant(0.04893153333333333);
+            qp.a[30 + 2][3] = T::constant(0.0);
+            qp.a[0 + 3][0] = T::constant(0.0406938431542533);
+            qp.a[0 + 3][1] = T::constant(0.04377401419856881);
+            qp.a[0 + 3][2] = T::constant(0.0465336487616969);
+            qp.a[0 + 3][3] = T::constant(0.04893153333333333);
+            qp.a[30 + 3][0] = T::constant(0.0406938431542533);
+            qp.a[30 + 3][1] = T::constant(0.04377401419856881);
+            qp.a[30 + 3][2] = T::constant(0.0465336487616969);
+            qp.a[30 + 3][3] = T::constant(0.04893153333333333);
+            qp.a[0 + 4][0] = T::constant(0.03733587262211058);
+            qp.a[0 + 4][1] = T::constant(0.0406938431542533);
+            qp.a[0 + 4][2] = T::constant(0.04377401419856881);
+            qp.a[0 + 4][3] = T::constant(0.09546518209503023);
+            qp.a[30 + 4][0] = T::constant(0.03733587262211058);
+            qp.a[30 + 4][1] = T::constant(0.0406938431542533);
+            qp.a[30 + 4][2] = T::constant(0.04377401419856881);
+            qp.a[30 + 4][3] = T::constant(0.09546518209503023);
+            qp.a[0 + 5][0] = T::constant(0.03374388475625028);
+            qp.a[0 + 5][1] = T::constant(0.03733587262211058);
+            qp.a[0 + 5][2] = T::constant(0.0406938431542533);
+            qp.a[0 + 5][3] = T::constant(0.13923919629359904);
+            qp.a[30 + 5][0] = T::constant(0.03374388475625028);
+            qp.a[30 + 5][1] = T::constant(0.03733587262211058);
+            qp.a[30 + 5][2] = T::constant(0.0406938431542533);
+            qp.a[30 + 5][3] = T::constant(0.13923919629359904);
+            qp.a[0 + 6][0] = T::constant(0.029962237067660862);
+            qp.a[0 + 6][1] = T::constant(0.03374388475625028);
+            qp.a[0 + 6][2] = T::constant(0.03733587262211058);
+            qp.a[0 + 6][3] = T::constant(0.17993303944785233);
+            qp.a[30 + 6][0] = T::constant(0.029962237067660862);
+            qp.a[30 + 6][1] = T::constant(0.03374388475625028);
+            qp.a[30 + 6][2] = T::constant(0.03733587262211058);
+            qp.a[30 + 6][3] = T::constant(0.17993303944785233);
+            qp.a[0 + 7][0] = T::constant(0.026035405406239772);
+            qp.a[0 + 7][1] = T::constant(0.029962237067660862);
+            qp.a[0 + 7][2] = T::constant(0.03374388475625028);
+            qp.a[0 + 7][3] = T::constant(0.2172689120699629);
+            qp.a[30 + 7][0] = T::constant(0.026035405406239772);
+            qp.a[30 + 7][1] = T::constant(0.029962237067660862);
+            qp.a[30 + 7][2] = T::constant(0.03374388475625028);
+            qp.a[30 + 7][3] = T::constant(0.2172689120699629);
+            qp.a[0 + 8][0] = T::constant(0.022007543703629086);
+            qp.a[0 + 8][1] = T::constant(0.026035405406239772);
+            qp.a[0 + 8][2] = T::constant(0.029962237067660862);
+            qp.a[0 + 8][3] = T::constant(0.2510127968262132);
+            qp.a[30 + 8][0] = T::constant(0.022007543703629086);
+            qp.a[30 + 8][1] = T::constant(0.026035405406239772);
+            qp.a[30 + 8][2] = T::constant(0.029962237067660862);
+            qp.a[30 + 8][3] = T::constant(0.2510127968262132);
+            qp.a[0 + 9][0] = T::constant(0.01792206413174054);
+            qp.a[0 + 9][1] = T::constant(0.022007543703629086);
+            qp.a[0 + 9][2] = T::constant(0.026035405406239772);
+            qp.a[0 + 9][3] = T::constant(0.28097503389387407);
+            qp.a[30 + 9][0] = T::constant(0.01792206413174054);
+            qp.a[30 + 9][1] = T::constant(0.022007543703629086);
+            qp.a[30 + 9][2] = T::constant(0.026035405406239772);
+            qp.a[30 + 9][3] = T::constant(0.28097503389387407);
+            qp.a[0 + 10][0] = T::constant(0.013821240988583519);
+            qp.a[0 + 10][1] = T::constant(0.01792206413174054);
+            qp.a[0 + 10][2] = T::constant(0.022007543703629086);
+            qp.a[0 + 10][3] = T::constant(0.30701043930011385);
+            qp.a[30 + 10][0] = T::constant(0.013821240988583519);
+            qp.a[30 + 10][1] = T::constant(0.01792206413174054);
+            qp.a[30 + 10][2] = T::constant(0.022007543703629086);
+            qp.a[30 + 10][3] = T::constant(0.30701043930011385);
+            qp.a[0 + 11][0] = T::constant(0.0097458412607637);
+            qp.a[0 + 11][1] = T::constant(0.013821240988583519);
+            qp.a[0 + 11][2] = T::constant(0.01792206413174054);
+            qp.a[0 + 11][3] = T::constant(0.3290179830037429);
+            qp.a[30 + 11][0] = T::constant(0.0097458412607637);
+            qp.a[30 + 11][1] = T::constant(0.013821240988583519);
+            qp.a[30 + 11][2] = T::constant(0.01792206413174054);
+            qp.a[30 + 11][3] = T::constant(0.3290179830037429);
+            qp.a[0 + 12][0] = T::constant(0.005734784435090292);
+            qp.a[0 + 12][1] = T::constant(0.0097458412607637);
+            qp.a[0 + 12][2] = T::constant(0.013821240988583519);
+            qp.a[0 + 12][3] = T::constant(0.34694004713548343);
+            qp.a[30 + 12][0] = T::constant(0.005734784435090292);
+            qp.a[30 + 12][1] = T::constant(0.0097458412607637);
+            qp.a[30 + 12][2] = T::constant(0.013821240988583519);
+            qp.a[30 + 12][3] = T::constant(0.34694004713548343);
+            qp.a[0 + 13][0] = T::constant(0.0018248337443842436);
+            qp.a[0 + 13][1] = T::constant(0.005734784435090292);
+            qp.a[0 + 13][2] = T::constant(0.0097458412607637);
+            qp.a[0 + 13][3] = T::constant(0.36076128812406694);
+            qp.a[30 + 13][0] = T::constant(0.0018248337443842436);
+            qp.a[30 + 13][1] = T::constant(0.005734784435090292);
+            qp.a[30 + 13][2] = T::constant(0.0097458412607637);
+            qp.a[30 + 13][3] = T::constant(0.36076128812406694);
+            qp.a[0 + 14][0] = T::constant(-0.0019496793609797994);
+            qp.a[0 + 14][1] = T::constant(0.0018248337443842436);
+            qp.a[0 + 14][2] = T::constant(0.005734784435090292);
+            qp.a[0 + 14][3] = T::constant(0.3705071293848306);
+            qp.a[30 + 14][0] = T::constant(-0.0019496793609797994);
+            qp.a[30 + 14][1] = T::constant(0.0018248337443842436);
+            qp.a[30 + 14][2] = T::constant(0.005734784435090292);
+            qp.a[30 + 14][3] = T::constant(0.3705071293848306);
+            qp.a[0 + 15][0] = T::constant(-0.005557096119939996);
+            qp.a[0 + 15][1] = T::constant(-0.0019496793609797994);
+            qp.a[0 + 15][2] = T::constant(0.0018248337443842436);
+            qp.a[0 + 15][3] = T::constant(0.3762419138199209);
+            qp.a[30 + 15][0] = T::constant(-0.005557096119939996);
+            qp.a[30 + 15][1] = T::constant(-0.0019496793609797994);
+            qp.a[30 + 15][2] = T::constant(0.0018248337443842436);
+            qp.a[30 + 15][3] = T::constant(0.3762419138199209);
+            qp.a[0 + 16][0] = T::constant(-0.008968635743996482);
+            qp.a[0 + 16][1] = T::constant(-0.005557096119939996);
+            qp.a[0 + 16][2] = T::constant(-0.0019496793609797994);
+            qp.a[0 + 16][3] = T::constant(0.37806674756430514);
+            qp.a[30 + 16][0] = T::constant(-0.008968635743996482);
+            qp.a[30 + 16][1] = T::constant(-0.005557096119939996);
+            qp.a[30 + 16][2] = T::constant(-0.0019496793609797994);
+            qp.a[30 + 16][3] = T::constant(0.37806674756430514);
+            qp.a[0 + 17][0] = T::constant(-0.012158564463021514);
+            qp.a[0 + 17][1] = T::constant(-0.008968635743996482);
+            qp.a[0 + 17][2] = T::constant(-0.005557096119939996);
+            qp.a[0 + 17][3] = T::constant(0.37611706820332536);
+            qp.a[30 + 17][0] = T::constant(-0.012158564463021514);
+            qp.a[30 + 17][1] = T::constant(-0.008968635743996482);
+            qp.a[30 + 17][2] = T::constant(-0.005557096119939996);
+            qp.a[30 + 17][3] = T::constant(0.37611706820332536);
+            qp.a[0 + 18][0] = T::constant(-0.015104328098803348);
+            qp.a[0 + 18][1] = T::constant(-0.012158564463021514);
+            qp.a[0 + 18][2] = T::constant(-0.008968635743996482);
+            qp.a[0 + 18][3] = T::constant(0.37055997208338537);
+            qp.a[30 + 18][0] = T::constant(-0.015104328098803348);
+            qp.a[30 + 18][1] = T::constant(-0.012158564463021514);
+            qp.a[30 + 18][2] = T::constant(-0.008968635743996482);
+            qp.a[30 + 18][3] = T::constant(0.37055997208338537);
+            qp.a[0 + 19][0] = T::constant(-0.0177866482979305);
+            qp.a[0 + 19][1] = T::constant(-0.015104328098803348);
+            qp.a[0 + 19][2] = T::constant(-0.012158564463021514);
+            qp.a[0 + 19][3] = T::constant(0.3615913363393889);
+            qp.a[30 + 19][0] = T::constant(-0.0177866482979305);
+            qp.a[30 + 19][1] = T::constant(-0.015104328098803348);
+            qp.a[30 + 19][2] = T::constant(-0.012158564463021514);
+            qp.a[30 + 19][3] = T::constant(0.3615913363393889);
+            qp.a[0 + 20][0] = T::constant(-0.020189582906399925);
+            qp.a[0 + 20][1] = T::constant(-0.0177866482979305);
+            qp.a[0 + 20][2] = T::constant(-0.015104328098803348);
+            qp.a[0 + 20][3] = T::constant(0.3494327718763674);
+            qp.a[30 + 20][0] = T::constant(-0.020189582906399925);
+            qp.a[30 + 20][1] = T::constant(-0.0177866482979305);
+            qp.a[30 + 20][2] = T::constant(-0.015104328098803348);
+            qp.a[30 + 20][3] = T::constant(0.3494327718763674);
+            qp.a[0 + 21][0] = T::constant(-0.022300551300630765);
+            qp.a[0 + 21][1] = T::constant(-0.020189582906399925);
+            qp.a[0 + 21][2] = T::constant(-0.0177866482979305);
+            qp.a[0 + 21][3] = T::constant(0.33432844377756404);
+            qp.a[30 + 21][0] = T::constant(-0.022300551300630765);
+            qp.a[30 + 21][1] = T::constant(-0.020189582906399925);
+            qp.a[30 + 21][2] = T::constant(-0.0177866482979305);
+            qp.a[30 + 21][3] = T::constant(0.33432844377756404);
+            qp.a[0 + 22][0] = T::constant(-0.0241103258008544);
+            qp.a[0 + 22][1] = T::constant(-0.022300551300630765);
+            qp.a[0 + 22][2] = T::constant(-0.020189582906399925);
+            qp.a[0 + 22][3] = T::constant(0.3165417954796335);
+            qp.a[30 + 22][0] = T::constant(-0.0241103258008544);
+            qp.a[30 + 22][1] = T::constant(-0.022300551300630765);
+            qp.a[30 + 22][2] = T::constant(-0.020189582906399925);
+            qp.a[30 + 22][3] = T::constant(0.3165417954796335);
+            qp.a[0 + 23][0] = T::constant(-0.02561299058090667);
+            qp.a[0 + 23][1] = T::constant(-0.0241103258008544);
+            qp.a[0 + 23][2] = T::constant(-0.022300551300630765);
+            qp.a[0 + 23][3] = T::constant(0.2963522125732336);
+            qp.a[30 + 23][0] = T::constant(-0.02561299058090667);
+            qp.a[30 + 23][1] = T::constant(-0.0241103258008544);
+            qp.a[30 + 23][2] = T::constant(-0.022300551300630765);
+            qp.a[30 + 23][3] = T::constant(0.2963522125732336);
+            qp.a[0 + 24][0] = T::constant(-0.026805869751358888);
+            qp.a[0 + 24][1] = T::constant(-0.02561299058090667);
+            qp.a[0 + 24][2] = T::constant(-0.0241103258008544);
+            qp.a[0 + 24][3] = T::constant(0.27405166127260283);
+            qp.a[30 + 24][0] = T::constant(-0.026805869751358888);
+            qp.a[30 + 24][1] = T::constant(-0.02561299058090667);
+            qp.a[30 + 24][2] = T::constant(-0.0241103258008544);
+            qp.a[30 + 24][3] = T::constant(0.27405166127260283);
+            qp.a[0 + 25][0] = T::constant(-0.02768942652910133);
+            qp.a[0 + 25][1] = T::constant(-0.026805869751358888);
+            qp.a[0 + 25][2] = T::constant(-0.02561299058090667);
+            qp.a[0 + 25][3] = T::constant(0.2499413354717484);
+            qp.a[30 + 25][0] = T::constant(-0.02768942652910133);
+            qp.a[30 + 25][1] = T::constant(-0.026805869751358888);
+            qp.a[30 + 25][2] = T::constant(-0.02561299058090667);
+            qp.a[30 + 25][3] = T::constant(0.2499413354717484);
+            qp.a[0 + 26][0] = T::constant(-0.028267135614671608);
+            qp.a[0 + 26][1] = T::constant(-0.02768942652910133);
+            qp.a[0 + 26][2] = T::constant(-0.026805869751358888);
+            qp.a[0 + 26][3] = T::constant(0.22432834489084172);
+            qp.a[30 + 26][0] = T::constant(-0.028267135614671608);
+            qp.a[30 + 26][1] = T::constant(-0.02768942652910133);
+            qp.a[30 + 26][2] = T::constant(-0.026805869751358888);
+            qp.a[30 + 26][3] = T::constant(0.22432834489084172);
+            qp.a[0 + 27][0] = T::constant(-0.028545331077859313);
+            qp.a[0 + 27][1] = T::constant(-0.028267135614671608);
+            qp.a[0 + 27][2] = T::constant(-0.02768942652910133);
+            qp.a[0 + 27][3] = T::constant(0.19752247513948284);
+            qp.a[30 + 27][0] = T::constant(-0.028545331077859313);
+            qp.a[30 + 27][1] = T::constant(-0.028267135614671608);
+            qp.a[30 + 27][2] = T::constant(-0.02768942652910133);
+            qp.a[30 + 27][3] = T::constant(0.19752247513948284);
+            qp.a[0 + 28][0] = T::constant(-0.02853303220179662);
+            qp.a[0 + 28][1] = T::constant(-0.028545331077859313);
+            qp.a[0 + 28][2] = T::constant(-0.028267135614671608);
+            qp.a[0 + 28][3] = T::constant(0.1698330486103815);
+            qp.a[30 + 28][0] = T::constant(-0.02853303220179662);
+            qp.a[30 + 28][1] = T::constant(-0.028545331077859313);
+            qp.a[30 + 28][2] = T::constant(-0.028267135614671608);
+            qp.a[30 + 28][3] = T::constant(0.1698330486103815);
+            qp.a[0 + 29][0] = T::constant(-0.028241749855555744);
+            qp.a[0 + 29][1] = T::constant(-0.02853303220179662);
+            qp.a[0 + 29][2] = T::constant(-0.028545331077859313);
+            qp.a[0 + 29][3] = T::constant(0.1415659129957099);
+            qp.a[30 + 29][0] = T::constant(-0.028241749855555744);
+            qp.a[30 + 29][1] = T::constant(-0.02853303220179662);
+            qp.a[30 + 29][2] = T::constant(-0.028545331077859313);
+            qp.a[30 + 29][3] = T::constant(0.1415659129957099);
+            for k in 0..30usize {
+                let (v, r) = (4usize + 0usize + k, 0usize + k);
+                qp.h[v][v] = T::constant(4.0);
+                qp.g[v] = T::constant(200.0);
+                qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+                qp.a[r][v] = T::constant(1.0);
             }
-            if k == 29usize {
+            for k in 0..30usize {
+                let (v, r) = (4usize + 30usize + k, 30usize + k);
+                qp.h[v][v] = T::constant(4.0);
+                qp.g[v] = T::constant(200.0);
+                qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+                qp.a[r][v] = T::constant(-1.0);
+            }
+        }
+        fn check(
+            state: &MassSpringDamperState<T>,
+            reference: &MassSpringDamperReference<T>,
+            params: &MassSpringDamperParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 1usize]; 4usize],
+            state: &MassSpringDamperState<T>,
+            reference: &MassSpringDamperReference<T>,
+            params: &MassSpringDamperParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..30usize {
+                let u = moves[k.min(3usize)];
+                let next = MassSpringDamper::step(&self.xbar[k], &u, &p);
+                let (obs, obs_jac) = MassSpringDamper::observe(&next, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
-                cost += T::constant(100.0) * e * e;
-                let e = obs[1usize] - reference.track[k][1usize];
-                cost += T::constant(10.0) * e * e;
+                cost += T::constant(50.0) * e * e;
+                let v = T::constant(-0.8) - obs[1usize];
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(200.0) * v + T::constant(2.0) * v * v;
+                }
+                let v = obs[1usize] - T::constant(0.8);
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(200.0) * v + T::constant(2.0) * v * v;
+                }
+                if k == 29usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(100.0) * e * e;
+                    let e = obs[1usize] - reference.track[k][1usize];
+                    cost += T::constant(10.0) * e * e;
+                }
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
             }
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            self.xbar[k + 1] = next;
+            for j in 0..4usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.05) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
         }
-        for j in 0..4usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.01) * e * e + T::constant(0.05) * d * d;
-        }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        Ok(cost)
-    }
-    #[inline(always)]
-    fn condense(
-        &mut self,
-        qp: &mut ::mpc_runtime::qp::QpProblem<T, 64usize, 60usize>,
-        moves: &[[T; 1usize]; 4usize],
-        reference: &MassSpringDamperReference<T>,
-    ) {
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        {
-            let c0: T = moves[0][0];
-            let c1: T = moves[1][0];
-            let c2: T = moves[2][0];
-            let c3: T = moves[3][0];
-            let c9: T = uref[0] * T::constant(-0.02);
-            let c16: T = c1 * T::constant(-0.1);
-            let c22: T = c2 * T::constant(-0.1);
-            let c45: T = self.obs[0][1] - c0 * T::constant(0.04893153333333333);
-            let c70: T = self.obs[1][1] - c0 * T::constant(0.0465336487616969)
-                - c1 * T::constant(0.04893153333333333);
-            let c71: T = self.obs[1][0] - reference.track[1][0];
-            let c102: T = self.obs[2][1] - c0 * T::constant(0.04377401419856881)
-                - c1 * T::constant(0.0465336487616969)
-                - c2 * T::constant(0.04893153333333333);
-            let c103: T = self.obs[2][0] - reference.track[2][0];
-            let c141: T = self.obs[3][1] - c0 * T::constant(0.0406938431542533)
-                - c1 * T::constant(0.04377401419856881)
-                - c2 * T::constant(0.0465336487616969)
-                - c3 * T::constant(0.04893153333333333);
-            let c142: T = self.obs[3][0] - reference.track[3][0];
-            let c187: T = self.obs[4][1] - c0 * T::constant(0.03733587262211058)
-                - c1 * T::constant(0.0406938431542533)
-                - c2 * T::constant(0.04377401419856881)
-                - c3 * T::constant(0.09546518209503023);
-            let c188: T = self.obs[4][0] - reference.track[4][0];
-            let c246: T = self.obs[5][1] - c0 * T::constant(0.03374388475625028)
-                - c1 * T::constant(0.03733587262211058)
-                - c2 * T::constant(0.0406938431542533)
-                - c3 * T::constant(0.13923919629359904);
-            let c247: T = self.obs[5][0] - reference.track[5][0];
-            let c305: T = self.obs[6][1] - c0 * T::constant(0.029962237067660862)
-                - c1 * T::constant(0.03374388475625028)
-                - c2 * T::constant(0.03733587262211058)
-                - c3 * T::constant(0.17993303944785233);
-            let c306: T = self.obs[6][0] - reference.track[6][0];
-            let c364: T = self.obs[7][1] - c0 * T::constant(0.026035405406239772)
-                - c1 * T::constant(0.029962237067660862)
-                - c2 * T::constant(0.03374388475625028)
-                - c3 * T::constant(0.2172689120699629);
-            let c365: T = self.obs[7][0] - reference.track[7][0];
-            let c423: T = self.obs[8][1] - c0 * T::constant(0.022007543703629086)
-                - c1 * T::constant(0.026035405406239772)
-                - c2 * T::constant(0.029962237067660862)
-                - c3 * T::constant(0.2510127968262132);
-            let c424: T = self.obs[8][0] - reference.track[8][0];
-            let c482: T = self.obs[9][1] - c0 * T::constant(0.01792206413174054)
-                - c1 * T::constant(0.022007543703629086)
-                - c2 * T::constant(0.026035405406239772)
-                - c3 * T::constant(0.28097503389387407);
-            let c483: T = self.obs[9][0] - reference.track[9][0];
-            let c541: T = self.obs[10][1] - c0 * T::constant(0.013821240988583519)
-                - c1 * T::constant(0.01792206413174054)
-                - c2 * T::constant(0.022007543703629086)
-                - c3 * T::constant(0.30701043930011385);
-            let c542: T = self.obs[10][0] - reference.track[10][0];
-            let c600: T = self.obs[11][1] - c0 * T::constant(0.0097458412607637)
-                - c1 * T::constant(0.013821240988583519)
-                - c2 * T::constant(0.01792206413174054)
-                - c3 * T::constant(0.3290179830037429);
-            let c601: T = self.obs[11][0] - reference.track[11][0];
-            let c659: T = self.obs[12][1] - c0 * T::constant(0.005734784435090292)
-                - c1 * T::constant(0.0097458412607637)
-                - c2 * T::constant(0.013821240988583519)
-                - c3 * T::constant(0.34694004713548343);
-            let c660: T = self.obs[12][0] - reference.track[12][0];
-            let c718: T = self.obs[13][1] - c0 * T::constant(0.0018248337443842436)
-                - c1 * T::constant(0.005734784435090292)
-                - c2 * T::constant(0.0097458412607637)
-                - c3 * T::constant(0.36076128812406694);
-            let c719: T = self.obs[13][0] - reference.track[13][0];
-            let c777: T = self.obs[14][1] - c0 * T::constant(-0.0019496793609797994)
-                - c1 * T::constant(0.0018248337443842436)
-                - c2 * T::constant(0.005734784435090292)
-                - c3 * T::constant(0.3705071293848306);
-            let c778: T = self.obs[14][0] - reference.track[14][0];
-            let c836: T = self.obs[15][1] - c0 * T::constant(-0.005557096119939996)
-                - c1 * T::constant(-0.0019496793609797994)
-                - c2 * T::constant(0.0018248337443842436)
-                - c3 * T::constant(0.3762419138199209);
-            let c837: T = self.obs[15][0] - reference.track[15][0];
-            let c895: T = self.obs[16][1] - c0 * T::constant(-0.008968635743996482)
-                - c1 * T::constant(-0.005557096119939996)
-                - c2 * T::constant(-0.0019496793609797994)
-                - c3 * T::constant(0.37806674756430514);
-            let c896: T = self.obs[16][0] - reference.track[16][0];
-            let c954: T = self.obs[17][1] - c0 * T::constant(-0.012158564463021514)
-                - c1 * T::constant(-0.008968635743996482)
-                - c2 * T::constant(-0.005557096119939996)
-                - c3 * T::constant(0.37611706820332536);
-            let c955: T = self.obs[17][0] - reference.track[17][0];
-            let c1013: T = self.obs[18][1] - c0 * T::constant(-0.015104328098803348)
-                - c1 * T::constant(-0.012158564463021514)
-                - c2 * T::constant(-0.008968635743996482)
-                - c3 * T::constant(0.37055997208338537);
-            let c1014: T = self.obs[18][0] - reference.track[18][0];
-            let c1072: T = self.obs[19][1] - c0 * T::constant(-0.0177866482979305)
-                - c1 * T::constant(-0.015104328098803348)
-                - c2 * T::constant(-0.012158564463021514)
-                - c3 * T::constant(0.3615913363393889);
-            let c1073: T = self.obs[19][0] - reference.track[19][0];
-            let c1131: T = self.obs[20][1] - c0 * T::constant(-0.020189582906399925)
-                - c1 * T::constant(-0.0177866482979305)
-                - c2 * T::constant(-0.015104328098803348)
-                - c3 * T::constant(0.3494327718763674);
-            let c1132: T = self.obs[20][0] - reference.track[20][0];
-            let c1190: T = self.obs[21][1] - c0 * T::constant(-0.022300551300630765)
-                - c1 * T::constant(-0.020189582906399925)
-                - c2 * T::constant(-0.0177866482979305)
-                - c3 * T::constant(0.33432844377756404);
-            let c1191: T = self.obs[21][0] - reference.track[21][0];
-            let c1249: T = self.obs[22][1] - c0 * T::constant(-0.0241103258008544)
-                - c1 * T::constant(-0.022300551300630765)
-                - c2 * T::constant(-0.020189582906399925)
-                - c3 * T::constant(0.3165417954796335);
-            let c1250: T = self.obs[22][0] - reference.track[22][0];
-            let c1308: T = self.obs[23][1] - c0 * T::constant(-0.02561299058090667)
-                - c1 * T::constant(-0.0241103258008544)
-                - c2 * T::constant(-0.022300551300630765)
-                - c3 * T::constant(0.2963522125732336);
-            let c1309: T = self.obs[23][0] - reference.track[23][0];
-            let c1367: T = self.obs[24][1] - c0 * T::constant(-0.026805869751358888)
-                - c1 * T::constant(-0.02561299058090667)
-                - c2 * T::constant(-0.0241103258008544)
-                - c3 * T::constant(0.27405166127260283);
-            let c1368: T = self.obs[24][0] - reference.track[24][0];
-            let c1426: T = self.obs[25][1] - c0 * T::constant(-0.02768942652910133)
-                - c1 * T::constant(-0.026805869751358888)
-                - c2 * T::constant(-0.02561299058090667)
-                - c3 * T::constant(0.2499413354717484);
-            let c1427: T = self.obs[25][0] - reference.track[25][0];
-            let c1485: T = self.obs[26][1] - c0 * T::constant(-0.028267135614671608)
-                - c1 * T::constant(-0.02768942652910133)
-                - c2 * T::constant(-0.026805869751358888)
-                - c3 * T::constant(0.22432834489084172);
-            let c1486: T = self.obs[26][0] - reference.track[26][0];
-            let c1544: T = self.obs[27][1] - c0 * T::constant(-0.028545331077859313)
-                - c1 * T::constant(-0.028267135614671608)
-                - c2 * T::constant(-0.02768942652910133)
-                - c3 * T::constant(0.19752247513948284);
-            let c1545: T = self.obs[27][0] - reference.track[27][0];
-            let c1603: T = self.obs[28][1] - c0 * T::constant(-0.02853303220179662)
-                - c1 * T::constant(-0.028545331077859313)
-                - c2 * T::constant(-0.028267135614671608)
-                - c3 * T::constant(0.1698330486103815);
-            let c1604: T = self.obs[28][0] - reference.track[28][0];
-            let c1630: T = self.obs[29][1];
-            let c1662: T = c1630 - c0 * T::constant(-0.028241749855555744)
-                - c1 * T::constant(-0.02853303220179662)
-                - c2 * T::constant(-0.028545331077859313)
-                - c3 * T::constant(0.1415659129957099);
-            let c1663: T = self.obs[29][0] - reference.track[29][0];
-            let c1721: T = c1630 - reference.track[29][1];
-            let c1725: T = c9 + uprev[0] * T::constant(-0.1)
-                + c0 * T::constant(0.22000000000000003) + c16
-                + (self.obs[0][0] - reference.track[0][0])
-                    * T::constant(0.12324583333333332)
-                + c71 * T::constant(0.3620677473510833)
-                + c103 * T::constant(0.5879790922517267)
-                + c142 * T::constant(0.7992734168125487)
-                + c188 * T::constant(0.9944543463562775)
-                + c247 * T::constant(1.172242001744921)
-                + c306 * T::constant(1.3315770462246475)
-                + c365 * T::constant(1.471622413498016)
-                + c424 * T::constant(1.5917627910181)
-                + c483 * T::constant(1.6916019515840712)
-                + c542 * T::constant(1.7709580437428603)
-                + c601 * T::constant(1.8298569671609726)
-                + c660 * T::constant(1.8685239729402738)
-                + c719 * T::constant(1.8873736407488506)
-                + c778 * T::constant(1.886998394581345)
-                + c837 * T::constant(1.8681557269316824)
-                + c896 * T::constant(1.8317543071542586)
-                + c955 * T::constant(1.7788391538261838)
-                + c1014 * T::constant(1.710576053040231)
-                + c1073 * T::constant(1.6282354048103318)
-                + c1132 * T::constant(1.5331756782293382)
-                + c1191 * T::constant(1.426826652767887)
-                + c1250 * T::constant(1.310672618242331)
-                + c1309 * T::constant(1.1862356996196293)
-                + c1368 * T::constant(1.0550594650888556)
-                + c1427 * T::constant(0.9186929668424508)
-                + c1486 * T::constant(0.7786753539124516)
-                + c1545 * T::constant(0.6365211853401731)
-                + c1604 * T::constant(0.49370656006857944)
-                + c1663 * T::constant(0.3516561673835395)
-                + c1663 * T::constant(0.703312334767079)
-                + c1721 * T::constant(-0.5648349971111148);
-            let c1730: T = c9 + c0 * T::constant(-0.1)
-                + c1 * T::constant(0.22000000000000003) + c22
-                + T::constant(0.12324583333333332) * c71
-                + T::constant(0.3620677473510833) * c103
-                + T::constant(0.5879790922517267) * c142
-                + T::constant(0.7992734168125487) * c188
-                + T::constant(0.9944543463562775) * c247
-                + T::constant(1.172242001744921) * c306
-                + T::constant(1.3315770462246475) * c365
-                + T::constant(1.471622413498016) * c424
-                + T::constant(1.5917627910181) * c483
-                + T::constant(1.6916019515840712) * c542
-                + T::constant(1.7709580437428603) * c601
-                + T::constant(1.8298569671609726) * c660
-                + T::constant(1.8685239729402738) * c719
-                + T::constant(1.8873736407488506) * c778
-                + T::constant(1.886998394581345) * c837
-                + T::constant(1.8681557269316824) * c896
-                + T::constant(1.8317543071542586) * c955
-                + T::constant(1.7788391538261838) * c1014
-                + T::constant(1.710576053040231) * c1073
-                + T::constant(1.6282354048103318) * c1132
-                + T::constant(1.5331756782293382) * c1191
-                + T::constant(1.426826652767887) * c1250
-                + T::constant(1.310672618242331) * c1309
-                + T::constant(1.1862356996196293) * c1368
-                + T::constant(1.0550594650888556) * c1427
-                + T::constant(0.9186929668424508) * c1486
-                + T::constant(0.7786753539124516) * c1545
-                + T::constant(0.6365211853401731) * c1604
-                + T::constant(0.49370656006857944) * c1663
-                + c1663 * T::constant(0.9874131201371589)
-                + c1721 * T::constant(-0.5706606440359324);
-            let c1737: T = c9 + c16 + c2 * T::constant(0.22000000000000003)
-                + c3 * T::constant(-0.1) + T::constant(0.12324583333333332) * c103
-                + T::constant(0.3620677473510833) * c142
-                + T::constant(0.5879790922517267) * c188
-                + T::constant(0.7992734168125487) * c247
-                + T::constant(0.9944543463562775) * c306
-                + T::constant(1.172242001744921) * c365
-                + T::constant(1.3315770462246475) * c424
-                + T::constant(1.471622413498016) * c483
-                + T::constant(1.5917627910181) * c542
-                + T::constant(1.6916019515840712) * c601
-                + T::constant(1.7709580437428603) * c660
-                + T::constant(1.8298569671609726) * c719
-                + T::constant(1.8685239729402738) * c778
-                + T::constant(1.8873736407488506) * c837
-                + T::constant(1.886998394581345) * c896
-                + T::constant(1.8681557269316824) * c955
-                + T::constant(1.8317543071542586) * c1014
-                + T::constant(1.7788391538261838) * c1073
-                + T::constant(1.710576053040231) * c1132
-                + T::constant(1.6282354048103318) * c1191
-                + T::constant(1.5331756782293382) * c1250
-                + T::constant(1.426826652767887) * c1309
-                + T::constant(1.310672618242331) * c1368
-                + T::constant(1.1862356996196293) * c1427
-                + T::constant(1.0550594650888556) * c1486
-                + T::constant(0.9186929668424508) * c1545
-                + T::constant(0.7786753539124516) * c1604
-                + T::constant(0.6365211853401731) * c1663
-                + c1663 * T::constant(1.2730423706803462)
-                + c1721 * T::constant(-0.5709066215571863);
-            let c1746: T = c9 + c22 + c3 * T::constant(0.12000000000000001)
-                + T::constant(0.12324583333333332) * c142
-                + c188 * T::constant(0.4853135806844166)
-                + c247 * T::constant(1.0732926729361434)
-                + c306 * T::constant(1.872566089748692)
-                + c365 * T::constant(2.8670204361049696)
-                + c424 * T::constant(4.0392624378498905)
-                + c483 * T::constant(5.370839484074538)
-                + c542 * T::constant(6.842461897572555)
-                + c601 * T::constant(8.434224688590655)
-                + c660 * T::constant(10.125826640174726)
-                + c719 * T::constant(11.896784683917588)
-                + c778 * T::constant(13.726641651078559)
-                + c837 * T::constant(15.595165624018831)
-                + c896 * T::constant(17.48253926476768)
-                + c955 * T::constant(19.369537659349024)
-                + c1014 * T::constant(21.237693386280707)
-                + c1073 * T::constant(23.069447693434967)
-                + c1132 * T::constant(24.848286847261146)
-                + c1191 * T::constant(26.558862900301385)
-                + c1250 * T::constant(28.187098305111718)
-                + c1309 * T::constant(29.720273983341055)
-                + c1368 * T::constant(31.14710063610894)
-                + c1427 * T::constant(32.45777325435128)
-                + c1486 * T::constant(33.64400895397091)
-                + c1545 * T::constant(34.69906841905976)
-                + c1604 * T::constant(35.61776138590221)
-                + c1663 * T::constant(36.39643673981466)
-                + c1663 * T::constant(72.79287347962932)
-                + c1721 * T::constant(2.8313182599141977);
-            qp.g[0] = c1725;
-            qp.g[1] = c1730;
-            qp.g[2] = c1737;
-            qp.g[3] = c1746;
-            self.offset[0 + 0] = c45;
-            self.offset[30 + 0] = c45;
-            self.offset[0 + 1] = c70;
-            self.offset[30 + 1] = c70;
-            self.offset[0 + 2] = c102;
-            self.offset[30 + 2] = c102;
-            self.offset[0 + 3] = c141;
-            self.offset[30 + 3] = c141;
-            self.offset[0 + 4] = c187;
-            self.offset[30 + 4] = c187;
-            self.offset[0 + 5] = c246;
-            self.offset[30 + 5] = c246;
-            self.offset[0 + 6] = c305;
-            self.offset[30 + 6] = c305;
-            self.offset[0 + 7] = c364;
-            self.offset[30 + 7] = c364;
-            self.offset[0 + 8] = c423;
-            self.offset[30 + 8] = c423;
-            self.offset[0 + 9] = c482;
-            self.offset[30 + 9] = c482;
-            self.offset[0 + 10] = c541;
-            self.offset[30 + 10] = c541;
-            self.offset[0 + 11] = c600;
-            self.offset[30 + 11] = c600;
-            self.offset[0 + 12] = c659;
-            self.offset[30 + 12] = c659;
-            self.offset[0 + 13] = c718;
-            self.offset[30 + 13] = c718;
-            self.offset[0 + 14] = c777;
-            self.offset[30 + 14] = c777;
-            self.offset[0 + 15] = c836;
-            self.offset[30 + 15] = c836;
-            self.offset[0 + 16] = c895;
-            self.offset[30 + 16] = c895;
-            self.offset[0 + 17] = c954;
-            self.offset[30 + 17] = c954;
-            self.offset[0 + 18] = c1013;
-            self.offset[30 + 18] = c1013;
-            self.offset[0 + 19] = c1072;
-            self.offset[30 + 19] = c1072;
-            self.offset[0 + 20] = c1131;
-            self.offset[30 + 20] = c1131;
-            self.offset[0 + 21] = c1190;
-            self.offset[30 + 21] = c1190;
-            self.offset[0 + 22] = c1249;
-            self.offset[30 + 22] = c1249;
-            self.offset[0 + 23] = c1308;
-            self.offset[30 + 23] = c1308;
-            self.offset[0 + 24] = c1367;
-            self.offset[30 + 24] = c1367;
-            self.offset[0 + 25] = c1426;
-            self.offset[30 + 25] = c1426;
-            self.offset[0 + 26] = c1485;
-            self.offset[30 + 26] = c1485;
-            self.offset[0 + 27] = c1544;
-            self.offset[30 + 27] = c1544;
-            self.offset[0 + 28] = c1603;
-            self.offset[30 + 28] = c1603;
-            self.offset[0 + 29] = c1662;
-            self.offset[30 + 29] = c1662;
-        }
-    }
-    #[inline(always)]
-    fn bounds(
-        &self,
-        qp: &mut ::mpc_runtime::qp::QpProblem<T, 64usize, 60usize>,
-        reference: &MassSpringDamperReference<T>,
-        params: &MassSpringDamperParams<T>,
-    ) {
-        let p = params.scalars();
-        let uprev = reference.previous_input.to_array();
-        let lo: [T; 1usize] = [T::constant(-3.0)];
-        let hi: [T; 1usize] = [T::constant(3.0)];
-        for j in 0..4usize {
-            for i in 0..1usize {
-                qp.lb[j * 1usize + i] = lo[i];
-                qp.ub[j * 1usize + i] = hi[i];
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 64usize, 60usize>,
+            moves: &[[T; 1usize]; 4usize],
+            reference: &MassSpringDamperReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c0: T = moves[0][0];
+                let c1: T = moves[1][0];
+                let c2: T = moves[2][0];
+                let c3: T = moves[3][0];
+                let c9: T = uref[0] * T::constant(-0.02);
+                let c16: T = c1 * T::constant(-0.1);
+                let c22: T = c2 * T::constant(-0.1);
+                let c45: T = self.obs[0][1] - c0 * T::constant(0.04893153333333333);
+                let c70: T = self.obs[1][1] - c0 * T::constant(0.0465336487616969)
+                    - c1 * T::constant(0.04893153333333333);
+                let c71: T = self.obs[1][0] - reference.track[1][0];
+                let c102: T = self.obs[2][1] - c0 * T::constant(0.04377401419856881)
+                    - c1 * T::constant(0.0465336487616969)
+                    - c2 * T::constant(0.04893153333333333);
+                let c103: T = self.obs[2][0] - reference.track[2][0];
+                let c141: T = self.obs[3][1] - c0 * T::constant(0.0406938431542533)
+                    - c1 * T::constant(0.04377401419856881)
+                    - c2 * T::constant(0.0465336487616969)
+                    - c3 * T::constant(0.04893153333333333);
+                let c142: T = self.obs[3][0] - reference.track[3][0];
+                let c187: T = self.obs[4][1] - c0 * T::constant(0.03733587262211058)
+                    - c1 * T::constant(0.0406938431542533)
+                    - c2 * T::constant(0.04377401419856881)
+                    - c3 * T::constant(0.09546518209503023);
+                let c188: T = self.obs[4][0] - reference.track[4][0];
+                let c246: T = self.obs[5][1] - c0 * T::constant(0.03374388475625028)
+                    - c1 * T::constant(0.03733587262211058)
+                    - c2 * T::constant(0.0406938431542533)
+                    - c3 * T::constant(0.13923919629359904);
+                let c247: T = self.obs[5][0] - reference.track[5][0];
+                let c305: T = self.obs[6][1] - c0 * T::constant(0.029962237067660862)
+                    - c1 * T::constant(0.03374388475625028)
+                    - c2 * T::constant(0.03733587262211058)
+                    - c3 * T::constant(0.17993303944785233);
+                let c306: T = self.obs[6][0] - reference.track[6][0];
+                let c364: T = self.obs[7][1] - c0 * T::constant(0.026035405406239772)
+                    - c1 * T::constant(0.029962237067660862)
+                    - c2 * T::constant(0.03374388475625028)
+                    - c3 * T::constant(0.2172689120699629);
+                let c365: T = self.obs[7][0] - reference.track[7][0];
+                let c423: T = self.obs[8][1] - c0 * T::constant(0.022007543703629086)
+                    - c1 * T::constant(0.026035405406239772)
+                    - c2 * T::constant(0.029962237067660862)
+                    - c3 * T::constant(0.2510127968262132);
+                let c424: T = self.obs[8][0] - reference.track[8][0];
+                let c482: T = self.obs[9][1] - c0 * T::constant(0.01792206413174054)
+                    - c1 * T::constant(0.022007543703629086)
+                    - c2 * T::constant(0.026035405406239772)
+                    - c3 * T::constant(0.28097503389387407);
+                let c483: T = self.obs[9][0] - reference.track[9][0];
+                let c541: T = self.obs[10][1] - c0 * T::constant(0.013821240988583519)
+                    - c1 * T::constant(0.01792206413174054)
+                    - c2 * T::constant(0.022007543703629086)
+                    - c3 * T::constant(0.30701043930011385);
+                let c542: T = self.obs[10][0] - reference.track[10][0];
+                let c600: T = self.obs[11][1] - c0 * T::constant(0.0097458412607637)
+                    - c1 * T::constant(0.013821240988583519)
+                    - c2 * T::constant(0.01792206413174054)
+                    - c3 * T::constant(0.3290179830037429);
+                let c601: T = self.obs[11][0] - reference.track[11][0];
+                let c659: T = self.obs[12][1] - c0 * T::constant(0.005734784435090292)
+                    - c1 * T::constant(0.0097458412607637)
+                    - c2 * T::constant(0.013821240988583519)
+                    - c3 * T::constant(0.34694004713548343);
+                let c660: T = self.obs[12][0] - reference.track[12][0];
+                let c718: T = self.obs[13][1] - c0 * T::constant(0.0018248337443842436)
+                    - c1 * T::constant(0.005734784435090292)
+                    - c2 * T::constant(0.0097458412607637)
+                    - c3 * T::constant(0.36076128812406694);
+                let c719: T = self.obs[13][0] - reference.track[13][0];
+                let c777: T = self.obs[14][1] - c0 * T::constant(-0.0019496793609797994)
+                    - c1 * T::constant(0.0018248337443842436)
+                    - c2 * T::constant(0.005734784435090292)
+                    - c3 * T::constant(0.3705071293848306);
+                let c778: T = self.obs[14][0] - reference.track[14][0];
+                let c836: T = self.obs[15][1] - c0 * T::constant(-0.005557096119939996)
+                    - c1 * T::constant(-0.0019496793609797994)
+                    - c2 * T::constant(0.0018248337443842436)
+                    - c3 * T::constant(0.3762419138199209);
+                let c837: T = self.obs[15][0] - reference.track[15][0];
+                let c895: T = self.obs[16][1] - c0 * T::constant(-0.008968635743996482)
+                    - c1 * T::constant(-0.005557096119939996)
+                    - c2 * T::constant(-0.0019496793609797994)
+                    - c3 * T::constant(0.37806674756430514);
+                let c896: T = self.obs[16][0] - reference.track[16][0];
+                let c954: T = self.obs[17][1] - c0 * T::constant(-0.012158564463021514)
+                    - c1 * T::constant(-0.008968635743996482)
+                    - c2 * T::constant(-0.005557096119939996)
+                    - c3 * T::constant(0.37611706820332536);
+                let c955: T = self.obs[17][0] - reference.track[17][0];
+                let c1013: T = self.obs[18][1] - c0 * T::constant(-0.015104328098803348)
+                    - c1 * T::constant(-0.012158564463021514)
+                    - c2 * T::constant(-0.008968635743996482)
+                    - c3 * T::constant(0.37055997208338537);
+                let c1014: T = self.obs[18][0] - reference.track[18][0];
+                let c1072: T = self.obs[19][1] - c0 * T::constant(-0.0177866482979305)
+                    - c1 * T::constant(-0.015104328098803348)
+                    - c2 * T::constant(-0.012158564463021514)
+                    - c3 * T::constant(0.3615913363393889);
+                let c1073: T = self.obs[19][0] - reference.track[19][0];
+                let c1131: T = self.obs[20][1] - c0 * T::constant(-0.020189582906399925)
+                    - c1 * T::constant(-0.0177866482979305)
+                    - c2 * T::constant(-0.015104328098803348)
+                    - c3 * T::constant(0.3494327718763674);
+                let c1132: T = self.obs[20][0] - reference.track[20][0];
+                let c1190: T = self.obs[21][1] - c0 * T::constant(-0.022300551300630765)
+                    - c1 * T::constant(-0.020189582906399925)
+                    - c2 * T::constant(-0.0177866482979305)
+                    - c3 * T::constant(0.33432844377756404);
+                let c1191: T = self.obs[21][0] - reference.track[21][0];
+                let c1249: T = self.obs[22][1] - c0 * T::constant(-0.0241103258008544)
+                    - c1 * T::constant(-0.022300551300630765)
+                    - c2 * T::constant(-0.020189582906399925)
+                    - c3 * T::constant(0.3165417954796335);
+                let c1250: T = self.obs[22][0] - reference.track[22][0];
+                let c1308: T = self.obs[23][1] - c0 * T::constant(-0.02561299058090667)
+                    - c1 * T::constant(-0.0241103258008544)
+                    - c2 * T::constant(-0.022300551300630765)
+                    - c3 * T::constant(0.2963522125732336);
+                let c1309: T = self.obs[23][0] - reference.track[23][0];
+                let c1367: T = self.obs[24][1] - c0 * T::constant(-0.026805869751358888)
+                    - c1 * T::constant(-0.02561299058090667)
+                    - c2 * T::constant(-0.0241103258008544)
+                    - c3 * T::constant(0.27405166127260283);
+                let c1368: T = self.obs[24][0] - reference.track[24][0];
+                let c1426: T = self.obs[25][1] - c0 * T::constant(-0.02768942652910133)
+                    - c1 * T::constant(-0.026805869751358888)
+                    - c2 * T::constant(-0.02561299058090667)
+                    - c3 * T::constant(0.2499413354717484);
+                let c1427: T = self.obs[25][0] - reference.track[25][0];
+                let c1485: T = self.obs[26][1] - c0 * T::constant(-0.028267135614671608)
+                    - c1 * T::constant(-0.02768942652910133)
+                    - c2 * T::constant(-0.026805869751358888)
+                    - c3 * T::constant(0.22432834489084172);
+                let c1486: T = self.obs[26][0] - reference.track[26][0];
+                let c1544: T = self.obs[27][1] - c0 * T::constant(-0.028545331077859313)
+                    - c1 * T::constant(-0.028267135614671608)
+                    - c2 * T::constant(-0.02768942652910133)
+                    - c3 * T::constant(0.19752247513948284);
+                let c1545: T = self.obs[27][0] - reference.track[27][0];
+                let c1603: T = self.obs[28][1] - c0 * T::constant(-0.02853303220179662)
+                    - c1 * T::constant(-0.028545331077859313)
+                    - c2 * T::constant(-0.028267135614671608)
+                    - c3 * T::constant(0.1698330486103815);
+                let c1604: T = self.obs[28][0] - reference.track[28][0];
+                let c1630: T = self.obs[29][1];
+                let c1662: T = c1630 - c0 * T::constant(-0.028241749855555744)
+                    - c1 * T::constant(-0.02853303220179662)
+                    - c2 * T::constant(-0.028545331077859313)
+                    - c3 * T::constant(0.1415659129957099);
+                let c1663: T = self.obs[29][0] - reference.track[29][0];
+                let c1721: T = c1630 - reference.track[29][1];
+                let c1725: T = c9 + uprev[0] * T::constant(-0.1)
+                    + c0 * T::constant(0.22000000000000003) + c16
+                    + (self.obs[0][0] - reference.track[0][0])
+                        * T::constant(0.12324583333333332)
+                    + c71 * T::constant(0.3620677473510833)
+                    + c103 * T::constant(0.5879790922517267)
+                    + c142 * T::constant(0.7992734168125487)
+                    + c188 * T::constant(0.9944543463562775)
+                    + c247 * T::constant(1.172242001744921)
+                    + c306 * T::constant(1.3315770462246475)
+                    + c365 * T::constant(1.471622413498016)
+                    + c424 * T::constant(1.5917627910181)
+                    + c483 * T::constant(1.6916019515840712)
+                    + c542 * T::constant(1.7709580437428603)
+                    + c601 * T::constant(1.8298569671609726)
+                    + c660 * T::constant(1.8685239729402738)
+                    + c719 * T::constant(1.8873736407488506)
+                    + c778 * T::constant(1.886998394581345)
+                    + c837 * T::constant(1.8681557269316824)
+                    + c896 * T::constant(1.8317543071542586)
+                    + c955 * T::constant(1.7788391538261838)
+                    + c1014 * T::constant(1.710576053040231)
+                    + c1073 * T::constant(1.6282354048103318)
+                    + c1132 * T::constant(1.5331756782293382)
+                    + c1191 * T::constant(1.426826652767887)
+                    + c1250 * T::constant(1.310672618242331)
+                    + c1309 * T::constant(1.1862356996196293)
+                    + c1368 * T::constant(1.0550594650888556)
+                    + c1427 * T::constant(0.9186929668424508)
+                    + c1486 * T::constant(0.7786753539124516)
+                    + c1545 * T::constant(0.6365211853401731)
+                    + c1604 * T::constant(0.49370656006857944)
+                    + c1663 * T::constant(0.3516561673835395)
+                    + c1663 * T::constant(0.703312334767079)
+                    + c1721 * T::constant(-0.5648349971111148);
+                let c1730: T = c9 + c0 * T::constant(-0.1)
+                    + c1 * T::constant(0.22000000000000003) + c22
+                    + T::constant(0.12324583333333332) * c71
+                    + T::constant(0.3620677473510833) * c103
+                    + T::constant(0.5879790922517267) * c142
+                    + T::constant(0.7992734168125487) * c188
+                    + T::constant(0.9944543463562775) * c247
+                    + T::constant(1.172242001744921) * c306
+                    + T::constant(1.3315770462246475) * c365
+                    + T::constant(1.471622413498016) * c424
+                    + T::constant(1.5917627910181) * c483
+                    + T::constant(1.6916019515840712) * c542
+                    + T::constant(1.7709580437428603) * c601
+                    + T::constant(1.8298569671609726) * c660
+                    + T::constant(1.8685239729402738) * c719
+                    + T::constant(1.8873736407488506) * c778
+                    + T::constant(1.886998394581345) * c837
+                    + T::constant(1.8681557269316824) * c896
+                    + T::constant(1.8317543071542586) * c955
+                    + T::constant(1.7788391538261838) * c1014
+                    + T::constant(1.710576053040231) * c1073
+                    + T::constant(1.6282354048103318) * c1132
+                    + T::constant(1.5331756782293382) * c1191
+                    + T::constant(1.426826652767887) * c1250
+                    + T::constant(1.310672618242331) * c1309
+                    + T::constant(1.1862356996196293) * c1368
+                    + T::constant(1.0550594650888556) * c1427
+                    + T::constant(0.9186929668424508) * c1486
+                    + T::constant(0.7786753539124516) * c1545
+                    + T::constant(0.6365211853401731) * c1604
+                    + T::constant(0.49370656006857944) * c1663
+                    + c1663 * T::constant(0.9874131201371589)
+                    + c1721 * T::constant(-0.5706606440359324);
+                let c1737: T = c9 + c16 + c2 * T::constant(0.22000000000000003)
+                    + c3 * T::constant(-0.1) + T::constant(0.12324583333333332) * c103
+                    + T::constant(0.3620677473510833) * c142
+                    + T::constant(0.5879790922517267) * c188
+                    + T::constant(0.7992734168125487) * c247
+                    + T::constant(0.9944543463562775) * c306
+                    + T::constant(1.172242001744921) * c365
+                    + T::constant(1.3315770462246475) * c424
+                    + T::constant(1.471622413498016) * c483
+                    + T::constant(1.5917627910181) * c542
+                    + T::constant(1.6916019515840712) * c601
+                    + T::constant(1.7709580437428603) * c660
+                    + T::constant(1.8298569671609726) * c719
+                    + T::constant(1.8685239729402738) * c778
+                    + T::constant(1.8873736407488506) * c837
+                    + T::constant(1.886998394581345) * c896
+                    + T::constant(1.8681557269316824) * c955
+                    + T::constant(1.8317543071542586) * c1014
+                    + T::constant(1.7788391538261838) * c1073
+                    + T::constant(1.710576053040231) * c1132
+                    + T::constant(1.6282354048103318) * c1191
+                    + T::constant(1.5331756782293382) * c1250
+                    + T::constant(1.426826652767887) * c1309
+                    + T::constant(1.310672618242331) * c1368
+                    + T::constant(1.1862356996196293) * c1427
+                    + T::constant(1.0550594650888556) * c1486
+                    + T::constant(0.9186929668424508) * c1545
+                    + T::constant(0.7786753539124516) * c1604
+                    + T::constant(0.6365211853401731) * c1663
+                    + c1663 * T::constant(1.2730423706803462)
+                    + c1721 * T::constant(-0.5709066215571863);
+                let c1746: T = c9 + c22 + c3 * T::constant(0.12000000000000001)
+                    + T::constant(0.12324583333333332) * c142
+                    + c188 * T::constant(0.4853135806844166)
+                    + c247 * T::constant(1.0732926729361434)
+                    + c306 * T::constant(1.872566089748692)
+                    + c365 * T::constant(2.8670204361049696)
+                    + c424 * T::constant(4.0392624378498905)
+                    + c483 * T::constant(5.370839484074538)
+                    + c542 * T::constant(6.842461897572555)
+                    + c601 * T::constant(8.434224688590655)
+                    + c660 * T::constant(10.125826640174726)
+                    + c719 * T::constant(11.896784683917588)
+                    + c778 * T::constant(13.726641651078559)
+                    + c837 * T::constant(15.595165624018831)
+                    + c896 * T::constant(17.48253926476768)
+                    + c955 * T::constant(19.369537659349024)
+                    + c1014 * T::constant(21.237693386280707)
+                    + c1073 * T::constant(23.069447693434967)
+                    + c1132 * T::constant(24.848286847261146)
+                    + c1191 * T::constant(26.558862900301385)
+                    + c1250 * T::constant(28.187098305111718)
+                    + c1309 * T::constant(29.720273983341055)
+                    + c1368 * T::constant(31.14710063610894)
+                    + c1427 * T::constant(32.45777325435128)
+                    + c1486 * T::constant(33.64400895397091)
+                    + c1545 * T::constant(34.69906841905976)
+                    + c1604 * T::constant(35.61776138590221)
+                    + c1663 * T::constant(36.39643673981466)
+                    + c1663 * T::constant(72.79287347962932)
+                    + c1721 * T::constant(2.8313182599141977);
+                qp.g[0] = c1725;
+                qp.g[1] = c1730;
+                qp.g[2] = c1737;
+                qp.g[3] = c1746;
+                self.offset[0 + 0] = c45;
+                self.offset[30 + 0] = c45;
+                self.offset[0 + 1] = c70;
+                self.offset[30 + 1] = c70;
+                self.offset[0 + 2] = c102;
+                self.offset[30 + 2] = c102;
+                self.offset[0 + 3] = c141;
+                self.offset[30 + 3] = c141;
+                self.offset[0 + 4] = c187;
+                self.offset[30 + 4] = c187;
+                self.offset[0 + 5] = c246;
+                self.offset[30 + 5] = c246;
+                self.offset[0 + 6] = c305;
+                self.offset[30 + 6] = c305;
+                self.offset[0 + 7] = c364;
+                self.offset[30 + 7] = c364;
+                self.offset[0 + 8] = c423;
+                self.offset[30 + 8] = c423;
+                self.offset[0 + 9] = c482;
+                self.offset[30 + 9] = c482;
+                self.offset[0 + 10] = c541;
+                self.offset[30 + 10] = c541;
+                self.offset[0 + 11] = c600;
+                self.offset[30 + 11] = c600;
+                self.offset[0 + 12] = c659;
+                self.offset[30 + 12] = c659;
+                self.offset[0 + 13] = c718;
+                self.offset[30 + 13] = c718;
+                self.offset[0 + 14] = c777;
+                self.offset[30 + 14] = c777;
+                self.offset[0 + 15] = c836;
+                self.offset[30 + 15] = c836;
+                self.offset[0 + 16] = c895;
+                self.offset[30 + 16] = c895;
+                self.offset[0 + 17] = c954;
+                self.offset[30 + 17] = c954;
+                self.offset[0 + 18] = c1013;
+                self.offset[30 + 18] = c1013;
+                self.offset[0 + 19] = c1072;
+                self.offset[30 + 19] = c1072;
+                self.offset[0 + 20] = c1131;
+                self.offset[30 + 20] = c1131;
+                self.offset[0 + 21] = c1190;
+                self.offset[30 + 21] = c1190;
+                self.offset[0 + 22] = c1249;
+                self.offset[30 + 22] = c1249;
+                self.offset[0 + 23] = c1308;
+                self.offset[30 + 23] = c1308;
+                self.offset[0 + 24] = c1367;
+                self.offset[30 + 24] = c1367;
+                self.offset[0 + 25] = c1426;
+                self.offset[30 + 25] = c1426;
+                self.offset[0 + 26] = c1485;
+                self.offset[30 + 26] = c1485;
+                self.offset[0 + 27] = c1544;
+                self.offset[30 + 27] = c1544;
+                self.offset[0 + 28] = c1603;
+                self.offset[30 + 28] = c1603;
+                self.offset[0 + 29] = c1662;
+                self.offset[30 + 29] = c1662;
             }
         }
-        for k in 0..30usize {
-            let r = 0usize + k;
-            qp.lba[r] = T::constant(-0.8) - self.offset[r];
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 64usize, 60usize>,
+            reference: &MassSpringDamperReference<T>,
+            params: &MassSpringDamperParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 1usize] = [T::constant(-3.0)];
+            let hi: [T; 1usize] = [T::constant(3.0)];
+            for j in 0..4usize {
+                for i in 0..1usize {
+                    qp.lb[j * 1usize + i] = lo[i];
+                    qp.ub[j * 1usize + i] = hi[i];
+                }
+            }
+            for k in 0..30usize {
+                let r = 0usize + k;
+                qp.lba[r] = T::constant(-0.8) - self.offset[r];
+            }
+            for k in 0..30usize {
+                let r = 30usize + k;
+                qp.uba[r] = T::constant(0.8) - self.offset[r];
+            }
         }
-        for k in 0..30usize {
-            let r = 30usize + k;
-            qp.uba[r] = T::constant(0.8) - self.offset[r];
-        }
-    }
-    fn increment_limits(params: &MassSpringDamperParams<T>) -> [(T, T); 1usize] {
-        let p = params.scalars();
-        let (lo, hi): ([T; 1usize], [T; 1usize]) = (
-            [-<T as ::mpc_runtime::Real>::INFINITY],
-            [<T as ::mpc_runtime::Real>::INFINITY],
-        );
-        ::core::array::from_fn(|i| (lo[i], hi[i]))
-    }
-    fn value_and_gradient(
-        &mut self,
-        moves: &[[T; 1usize]; 4usize],
-        state: &MassSpringDamperState<T>,
-        reference: &MassSpringDamperReference<T>,
-        params: &MassSpringDamperParams<T>,
-    ) -> Result<(T, [[T; 1usize]; 4usize]), ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
-        };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..30usize {
-            let (next, jac) = MassSpringDamper::linearize(
-                &self.xbar[k],
-                &moves[k.min(3usize)],
-                &p,
+        fn increment_limits(params: &MassSpringDamperParams<T>) -> [(T, T); 1usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 1usize], [T; 1usize]) = (
+                [-<T as ::mpc_runtime::Real>::INFINITY],
+                [<T as ::mpc_runtime::Real>::INFINITY],
             );
-            self.jac[k] = jac;
-            let (obs, obs_jac) = MassSpringDamper::observe(&next, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(50.0) * e * e;
-            let v = T::constant(-0.8) - obs[1usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost += T::constant(200.0) * v + T::constant(2.0) * v * v;
-            }
-            let v = obs[1usize] - T::constant(0.8);
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost += T::constant(200.0) * v + T::constant(2.0) * v * v;
-            }
-            if k == 29usize {
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
+        }
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 1usize]; 4usize],
+            state: &MassSpringDamperState<T>,
+            reference: &MassSpringDamperReference<T>,
+            params: &MassSpringDamperParams<T>,
+        ) -> Result<(T, [[T; 1usize]; 4usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..30usize {
+                let (next, jac) = MassSpringDamper::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(3usize)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = MassSpringDamper::observe(&next, &p);
                 let e = obs[0usize] - reference.track[k][0usize];
-                cost += T::constant(100.0) * e * e;
-                let e = obs[1usize] - reference.track[k][1usize];
-                cost += T::constant(10.0) * e * e;
+                cost += T::constant(50.0) * e * e;
+                let v = T::constant(-0.8) - obs[1usize];
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(200.0) * v + T::constant(2.0) * v * v;
+                }
+                let v = obs[1usize] - T::constant(0.8);
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(200.0) * v + T::constant(2.0) * v * v;
+                }
+                if k == 29usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(100.0) * e * e;
+                    let e = obs[1usize] - reference.track[k][1usize];
+                    cost += T::constant(10.0) * e * e;
+                }
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
             }
-            finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
-                & finite(&obs_jac);
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            self.xbar[k + 1] = next;
-        }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
-        let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
-        for k in (0..30usize).rev() {
-            let obs = &self.obs[k];
-            let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
-            dy[0usize]
-                += T::constant(100.0) * (obs[0usize] - reference.track[k][0usize]);
-            let v = T::constant(-0.8) - obs[1usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                dy[1usize]
-                    += -<T as ::mpc_runtime::Real>::ONE
-                        * (T::constant(200.0) + T::constant(4.0) * v);
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
             }
-            let v = obs[1usize] - T::constant(0.8);
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                dy[1usize]
-                    += <T as ::mpc_runtime::Real>::ONE
-                        * (T::constant(200.0) + T::constant(4.0) * v);
-            }
-            if k == 29usize {
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+            for k in (0..30usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
                 dy[0usize]
-                    += T::constant(200.0) * (obs[0usize] - reference.track[k][0usize]);
-                dy[1usize]
-                    += T::constant(20.0) * (obs[1usize] - reference.track[k][1usize]);
+                    += T::constant(100.0) * (obs[0usize] - reference.track[k][0usize]);
+                let v = T::constant(-0.8) - obs[1usize];
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    dy[1usize]
+                        += -<T as ::mpc_runtime::Real>::ONE
+                            * (T::constant(200.0) + T::constant(4.0) * v);
+                }
+                let v = obs[1usize] - T::constant(0.8);
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    dy[1usize]
+                        += <T as ::mpc_runtime::Real>::ONE
+                            * (T::constant(200.0) + T::constant(4.0) * v);
+                }
+                if k == 29usize {
+                    dy[0usize]
+                        += T::constant(200.0)
+                            * (obs[0usize] - reference.track[k][0usize]);
+                    dy[1usize]
+                        += T::constant(20.0)
+                            * (obs[1usize] - reference.track[k][1usize]);
+                }
+                let c: [[T; 2usize]; 2usize] = [
+                    [T::constant(1.0), T::constant(0.0)],
+                    [T::constant(0.0), T::constant(1.0)],
+                ];
+                for o in 0..2usize {
+                    for i in 0..2usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                let b: [[T; 1usize]; 2usize] = [
+                    [T::constant(0.0012324583333333332)],
+                    [T::constant(0.04893153333333333)],
+                ];
+                let m = k.min(3usize);
+                for i in 0..1usize {
+                    for r in 0..2usize {
+                        grad[m * 1usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 2usize]; 2usize] = [
+                    [T::constant(0.9950701666666667), T::constant(0.04893153333333333)],
+                    [T::constant(-0.19572613333333333), T::constant(0.9559249400000001)],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..2usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
             }
-            let c: [[T; 2usize]; 2usize] = [
-                [T::constant(1.0), T::constant(0.0)],
-                [T::constant(0.0), T::constant(1.0)],
-            ];
-            for o in 0..2usize {
-                for i in 0..2usize {
-                    lambda[i] += dy[o] * c[o][i];
+            for j in 0..4usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 1usize + 0usize]
+                    += T::constant(0.02) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.1) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 1usize + 0usize]
+                        -= T::constant(0.1) * (moves[j][0usize] - previous);
                 }
             }
-            let b: [[T; 1usize]; 2usize] = [
-                [T::constant(0.0012324583333333332)],
-                [T::constant(0.04893153333333333)],
-            ];
-            let m = k.min(3usize);
-            for i in 0..1usize {
-                for r in 0..2usize {
-                    grad[m * 1usize + i] += b[r][i] * lambda[r];
-                }
+            for j in 0..4usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.05) * d * d;
             }
-            let a: [[T; 2usize]; 2usize] = [
-                [T::constant(0.9950701666666667), T::constant(0.04893153333333333)],
-                [T::constant(-0.19572613333333333), T::constant(0.9559249400000001)],
-            ];
-            lambda = ::core::array::from_fn(|i| {
-                let mut s = <T as ::mpc_runtime::Real>::ZERO;
-                for r in 0..2usize {
-                    s += a[r][i] * lambda[r];
-                }
-                s
-            });
-        }
-        for j in 0..4usize {
-            let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            grad[j * 1usize + 0usize]
-                += T::constant(0.02) * (moves[j][0usize] - uref[0usize])
-                    + T::constant(0.1) * (moves[j][0usize] - previous);
-            if j > 0 {
-                grad[(j - 1) * 1usize + 0usize]
-                    -= T::constant(0.1) * (moves[j][0usize] - previous);
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
             }
-        }
-        for j in 0..4usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.01) * e * e + T::constant(0.05) * d * d;
-        }
-        if !finite(&grad) {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        Ok((
-            cost,
-            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 1usize + i])),
-        ))
-    }
-    #[inline(always)]
-    fn predict(
-        moves: &[[T; 1usize]; 4usize],
-        state: &MassSpringDamperState<T>,
-        reference: &MassSpringDamperReference<T>,
-        params: &MassSpringDamperParams<T>,
-    ) -> (T, [[T; 2usize]; 30usize]) {
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut x = state.to_array();
-        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 30usize];
-        for k in 0..30usize {
-            x = MassSpringDamper::step(&x, &moves[k.min(3usize)], &p);
-            states[k] = x;
-            let obs = MassSpringDamper::observed(&x, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(50.0) * e * e;
-            let v = T::constant(-0.8) - obs[1usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost += T::constant(200.0) * v + T::constant(2.0) * v * v;
-            }
-            let v = obs[1usize] - T::constant(0.8);
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost += T::constant(200.0) * v + T::constant(2.0) * v * v;
-            }
-            if k == 29usize {
-                let e = obs[0usize] - reference.track[k][0usize];
-                cost += T::constant(100.0) * e * e;
-                let e = obs[1usize] - reference.track[k][1usize];
-                cost += T::constant(10.0) * e * e;
-            }
-        }
-        for j in 0..4usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.01) * e * e + T::constant(0.05) * d * d;
-        }
-        (cost, states)
-    }
-    fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, 64usize>> {
-        Some(&self.factor)
-    }
-    fn states(&self) -> [[T; 2usize]; 30usize] {
-        ::core::array::from_fn(|k| self.xbar[k + 1])
-    }
-}
-impl MassSpringDamper {
-    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-    pub fn new() -> Self {
-        Self::default()
-    }
-    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing), counted in the macro (a penalty over an array for
-    /// one entry).
-    pub const GENERATED_OPERATIONS: usize = 1756usize;
-    /// Arithmetic operations of one adjoint gradient with the objective (the
-    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
-    pub const GRADIENT_OPERATIONS: usize = 1952usize;
-    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
-    pub const OBJECTIVE_OPERATIONS: usize = 1404usize;
-    /// Whether the condensing code is unrolled over the stages (else a loop).
-    pub const UNROLLED: bool = true;
-    /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`: the moves' block.
-    #[allow(clippy::all)]
-    const FACTOR: [[f64; 4usize]; 4usize] = [
-        [1.1166127072082568f64, 0f64, 0f64, 0f64],
-        [-0.8331562847202609f64, 1.3918908470107185f64, 0f64, 0f64],
-        [-0.9248780380568955f64, -0.44833904802166036f64, 1.6709306600880538f64, 0f64],
-        [
-            -0.13548765584931088f64,
-            -0.47350384087449626f64,
-            -0.5635332987347199f64,
-            0.11061407617006888f64,
-        ],
-    ];
-    /// The slacks' diagonal of `L^-1`: per soft side, its stages and their value.
-    const SLACK_FACTOR: &[(usize, f64)] = &[(30usize, 0.5f64), (30usize, 0.5f64)];
-}
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for MassSpringDamper<T> {
-    fn default() -> Self {
-        Self {
-            solver: ::mpc_runtime::__private::Solver::new(
-                MassSpringDamperKernels::default(),
-            ),
-        }
-    }
-}
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
-    /// Forgets the previous solution: the next solve starts cold, from zero moves.
-    pub fn reset(&mut self) {
-        self.solver.reset();
-    }
-    /// The moves of the last successful solve.
-    pub fn moves(&self) -> [MassSpringDamperInput<T>; 4usize] {
-        self.solver.moves().map(MassSpringDamperInput::from_array)
-    }
-    ///The moves the next solve would start from (a linear model's solve does not use them): the last answer's, or what [`Self::set_moves`] set.
-    pub fn start_moves(&self) -> [MassSpringDamperInput<T>; 4usize] {
-        self.solver.start_moves().map(MassSpringDamperInput::from_array)
-    }
-    ///Sets the moves the next solve starts from (a linear model's solve does not use them).
-    pub fn set_moves(&mut self, moves: &[MassSpringDamperInput<T>; 4usize]) {
-        self.solver.set_start(moves.map(|m| m.to_array()));
-    }
-    /// The QP of the last linearisation (the tests compare it with the witness's); after
-    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
-    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 64usize, 60usize> {
-        self.solver.qp()
-    }
-    /// The QP a solve would build at `moves`: the model linearised and condensed along
-    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
-    /// at the iterate before its answer when it stopped on the gradient alone).
-    /// Changes the linearisation, not the moves or the warm start.
-    pub fn qp_at(
-        &mut self,
-        state: &MassSpringDamperState<T>,
-        moves: &[[T; 1usize]; 4usize],
-        reference: &MassSpringDamperReference<T>,
-        params: &MassSpringDamperParams<T>,
-    ) -> Result<
-        &::mpc_runtime::qp::QpProblem<T, 64usize, 60usize>,
-        ::mpc_runtime::mpc::SolveError,
-    > {
-        self.solver.qp_at(moves, state, reference, params)
-    }
-    /// The objective of `moves` from `state`: the cost of the declared problem with
-    /// the model simulated, the soft bounds' slacks at their smallest (the
-    /// violations), and the penalties summed over their arrays' entries.
-    pub fn objective(
-        state: &MassSpringDamperState<T>,
-        moves: &[[T; 1usize]; 4usize],
-        reference: &MassSpringDamperReference<T>,
-        params: &MassSpringDamperParams<T>,
-    ) -> T {
-        <MassSpringDamperKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            1usize,
-            4usize,
-            64usize,
-            60usize,
-        >>::predict(moves, state, reference, params)
-            .0
-    }
-    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
-    /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack), by the adjoint: one pass simulating `moves` with
-    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
-    /// gradient back. Overwrites the controller's linearisation (not its moves).
-    pub fn objective_gradient(
-        &mut self,
-        state: &MassSpringDamperState<T>,
-        moves: &[[T; 1usize]; 4usize],
-        reference: &MassSpringDamperReference<T>,
-        params: &MassSpringDamperParams<T>,
-    ) -> Result<[T; 4usize], ::mpc_runtime::mpc::SolveError> {
-        <MassSpringDamperKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            1usize,
-            4usize,
-            64usize,
-            60usize,
-        >>::check(state, reference, params)?;
-        let (_, grad) = <MassSpringDamperKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            1usize,
-            4usize,
-            64usize,
-            60usize,
-        >>::value_and_gradient(
-            &mut self.solver.kernels,
-            moves,
-            state,
-            reference,
-            params,
-        )?;
-        let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
-        flat.copy_from_slice(grad.as_flattened());
-        Ok(flat)
-    }
-    ///Solves one step: solves the QP of the linear model exactly. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    pub fn solve(
-        &mut self,
-        state: &MassSpringDamperState<T>,
-        reference: &MassSpringDamperReference<T>,
-        params: &MassSpringDamperParams<T>,
-    ) -> Result<MassSpringDamperStep<T>, ::mpc_runtime::mpc::SolveError> {
-        self.solver
-            .solve_once(::mpc_runtime::mpc::WarmStart::Shift, state, reference, params)
-            .map(::mpc_runtime::__private::step)
-    }
-}
-#[allow(clippy::identity_op)]
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ::mpc_runtime::mpc::Controller<T>
-for MassSpringDamper<T> {
-    fn solve_flat(
-        &mut self,
-        a: &::mpc_runtime::mpc::Arguments<'_, T>,
-        decision: &mut [T],
-    ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
-        let lengths = [
-            (a.state.len(), 2usize),
-            (a.track.len(), 60usize),
-            (a.input_reference.len(), 1usize),
-            (a.previous_input.len(), 1usize),
-            (a.params.len(), 0usize),
-            (decision.len(), 64usize),
-        ];
-        if lengths.iter().any(|(got, want)| got != want) {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        let reference = MassSpringDamperReference {
-            track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
-                a.track[k * 2usize + c]
-            })),
-            input: MassSpringDamperInput::from_array(
-                ::core::array::from_fn(|i| a.input_reference[i]),
-            ),
-            previous_input: MassSpringDamperInput::from_array(
-                ::core::array::from_fn(|i| a.previous_input[i]),
-            ),
-        };
-        let state = MassSpringDamperState::from_array(
-            ::core::array::from_fn(|i| a.state[i]),
-        );
-        let params = MassSpringDamperParams::from_scalars(
-            ::core::array::from_fn(|i| a.params[i]),
-        );
-        if !a.arrays.is_empty() {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        let step = self.solve(&state, &reference, &params)?;
-        for (j, m) in step.moves.iter().enumerate() {
-            for (i, v) in m.to_array().iter().enumerate() {
-                decision[j * 1usize + i] = *v;
-            }
-        }
-        for (s, v) in step.slacks.iter().enumerate() {
-            decision[4usize + s] = *v;
-        }
-        Ok(::mpc_runtime::mpc::Outcome {
-            status: step.status,
-            iterations: step.iterations,
-            qp_iterations: step.qp_iterations,
-            kkt_residual: step.kkt_residual,
-            objective: step.objective,
-            step_length: step.step_length,
-        })
-    }
-    fn set_moves_flat(
-        &mut self,
-        moves: &[T],
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
-        if moves.len() != 4usize {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        self.solver
-            .set_start(
+            Ok((
+                cost,
                 ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
-                    moves[j * 1usize + i]
+                    grad[j * 1usize + i]
                 })),
+            ))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 1usize]; 4usize],
+            state: &MassSpringDamperState<T>,
+            reference: &MassSpringDamperReference<T>,
+            params: &MassSpringDamperParams<T>,
+        ) -> (T, [[T; 2usize]; 30usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 30usize];
+            for k in 0..30usize {
+                x = MassSpringDamper::step(&x, &moves[k.min(3usize)], &p);
+                states[k] = x;
+                let obs = MassSpringDamper::observed(&x, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(50.0) * e * e;
+                let v = T::constant(-0.8) - obs[1usize];
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(200.0) * v + T::constant(2.0) * v * v;
+                }
+                let v = obs[1usize] - T::constant(0.8);
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(200.0) * v + T::constant(2.0) * v * v;
+                }
+                if k == 29usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(100.0) * e * e;
+                    let e = obs[1usize] - reference.track[k][1usize];
+                    cost += T::constant(10.0) * e * e;
+                }
+            }
+            for j in 0..4usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.05) * d * d;
+            }
+            (cost, states)
+        }
+        fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, 64usize>> {
+            Some(&self.factor)
+        }
+        fn states(&self) -> [[T; 2usize]; 30usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl MassSpringDamper {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 1756usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 1952usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 1404usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = true;
+        /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`: the moves' block.
+        const FACTOR: [[f64; 4usize]; 4usize] = [
+            [1.1166127072082568f64, 0f64, 0f64, 0f64],
+            [-0.8331562847202609f64, 1.3918908470107185f64, 0f64, 0f64],
+            [
+                -0.9248780380568955f64,
+                -0.44833904802166036f64,
+                1.6709306600880538f64,
+                0f64,
+            ],
+            [
+                -0.13548765584931088f64,
+                -0.47350384087449626f64,
+                -0.5635332987347199f64,
+                0.11061407617006888f64,
+            ],
+        ];
+        /// The slacks' diagonal of `L^-1`: per soft side, its stages and their value.
+        const SLACK_FACTOR: &[(usize, f64)] = &[(30usize, 0.5f64), (30usize, 0.5f64)];
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for MassSpringDamper<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private::Solver::new(
+                    MassSpringDamperKernels::default(),
+                ),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringDamper<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [MassSpringDamperInput<T>; 4usize] {
+            self.solver.moves().map(MassSpringDamperInput::from_array)
+        }
+        ///The moves the next solve would start from (a linear model's solve does not use them): the last answer's, or what [`Self::set_moves`] set.
+        pub fn start_moves(&self) -> [MassSpringDamperInput<T>; 4usize] {
+            self.solver.start_moves().map(MassSpringDamperInput::from_array)
+        }
+        ///Sets the moves the next solve starts from (a linear model's solve does not use them).
+        pub fn set_moves(&mut self, moves: &[MassSpringDamperInput<T>; 4usize]) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 64usize, 60usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &MassSpringDamperState<T>,
+            moves: &[[T; 1usize]; 4usize],
+            reference: &MassSpringDamperReference<T>,
+            params: &MassSpringDamperParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 64usize, 60usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &MassSpringDamperState<T>,
+            moves: &[[T; 1usize]; 4usize],
+            reference: &MassSpringDamperReference<T>,
+            params: &MassSpringDamperParams<T>,
+        ) -> T {
+            <MassSpringDamperKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                1usize,
+                4usize,
+                64usize,
+                60usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &MassSpringDamperState<T>,
+            moves: &[[T; 1usize]; 4usize],
+            reference: &MassSpringDamperReference<T>,
+            params: &MassSpringDamperParams<T>,
+        ) -> Result<[T; 4usize], ::mpc_runtime::mpc::SolveError> {
+            <MassSpringDamperKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                1usize,
+                4usize,
+                64usize,
+                60usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <MassSpringDamperKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                1usize,
+                4usize,
+                64usize,
+                60usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        ///Solves one step: solves the QP of the linear model exactly. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &MassSpringDamperState<T>,
+            reference: &MassSpringDamperReference<T>,
+            params: &MassSpringDamperParams<T>,
+        ) -> Result<MassSpringDamperStep<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_once(
+                    ::mpc_runtime::mpc::WarmStart::Shift,
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for MassSpringDamper<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 2usize),
+                (a.track.len(), 60usize),
+                (a.input_reference.len(), 1usize),
+                (a.previous_input.len(), 1usize),
+                (a.params.len(), 0usize),
+                (decision.len(), 64usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = MassSpringDamperReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 2usize + c]
+                })),
+                input: MassSpringDamperInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: MassSpringDamperInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = MassSpringDamperState::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
             );
-        Ok(())
+            let params = MassSpringDamperParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 1usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[4usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 4usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 1usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn reset(&mut self) {
+            MassSpringDamper::reset(self)
+        }
     }
-    fn reset(&mut self) {
-        MassSpringDamper::reset(self)
-    }
-}
+};

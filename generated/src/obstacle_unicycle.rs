@@ -21,136 +21,36 @@ pub struct ObstacleUnicycle<T = f64> {
 ///The states of [`ObstacleUnicycle`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ObstacleUnicycleState<S = f64> {
-    #[allow(missing_docs)]
+    ///State `x`.
     pub x: S,
-    #[allow(missing_docs)]
+    ///State `y`.
     pub y: S,
-    #[allow(missing_docs)]
+    ///State `theta`.
     pub theta: S,
-}
-impl<S: Copy> ObstacleUnicycleState<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 3usize] {
-        [self.x, self.y, self.theta]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 3usize]) -> Self {
-        Self {
-            x: values[0usize],
-            y: values[1usize],
-            theta: values[2usize],
-        }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize> for ObstacleUnicycleState<S> {
-    fn to_array(&self) -> [S; 3usize] {
-        ObstacleUnicycleState::to_array(self)
-    }
-    fn from_array(values: [S; 3usize]) -> Self {
-        ObstacleUnicycleState::from_array(values)
-    }
 }
 ///The inputs of [`ObstacleUnicycle`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ObstacleUnicycleInput<S = f64> {
-    #[allow(missing_docs)]
+    ///Input `v`.
     pub v: S,
-    #[allow(missing_docs)]
+    ///Input `w`.
     pub w: S,
-}
-impl<S: Copy> ObstacleUnicycleInput<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 2usize] {
-        [self.v, self.w]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 2usize]) -> Self {
-        Self {
-            v: values[0usize],
-            w: values[1usize],
-        }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for ObstacleUnicycleInput<S> {
-    fn to_array(&self) -> [S; 2usize] {
-        ObstacleUnicycleInput::to_array(self)
-    }
-    fn from_array(values: [S; 2usize]) -> Self {
-        ObstacleUnicycleInput::from_array(values)
-    }
 }
 ///One entry of [`ObstacleUnicycle`]'s run-time array `obstacles`.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ObstacleUnicycleObstaclesEntry<S = f64> {
-    #[allow(missing_docs)]
+    ///Field `ox`.
     pub ox: S,
-    #[allow(missing_docs)]
+    ///Field `oy`.
     pub oy: S,
-    #[allow(missing_docs)]
+    ///Field `radius`.
     pub radius: S,
-}
-impl<S: Copy> ObstacleUnicycleObstaclesEntry<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 3usize] {
-        [self.ox, self.oy, self.radius]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 3usize]) -> Self {
-        Self {
-            ox: values[0usize],
-            oy: values[1usize],
-            radius: values[2usize],
-        }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize>
-for ObstacleUnicycleObstaclesEntry<S> {
-    fn to_array(&self) -> [S; 3usize] {
-        ObstacleUnicycleObstaclesEntry::to_array(self)
-    }
-    fn from_array(values: [S; 3usize]) -> Self {
-        ObstacleUnicycleObstaclesEntry::from_array(values)
-    }
 }
 ///The run-time parameters of [`ObstacleUnicycle`], given at each solve.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ObstacleUnicycleParams<S = f64> {
     ///Up to 4 entries, the first `len()` in use.
     pub obstacles: ::mpc_runtime::mpc::Slots<ObstacleUnicycleObstaclesEntry<S>, 4usize>,
-}
-impl<S: Copy + Default> Default for ObstacleUnicycleParams<S> {
-    fn default() -> Self {
-        Self {
-            obstacles: Default::default(),
-        }
-    }
-}
-impl<S: Copy> ObstacleUnicycleParams<S> {
-    /// The scalar parameters in declaration order.
-    pub fn scalars(&self) -> [S; 0usize] {
-        []
-    }
-}
-impl<S: Copy + Default> ObstacleUnicycleParams<S> {
-    /// Parameters with these scalars (in declaration order) and empty arrays.
-    #[allow(unused_variables)]
-    pub fn from_scalars(values: [S; 0usize]) -> Self {
-        Self { ..Default::default() }
-    }
-}
-impl<S: ::mpc_runtime::Real> ObstacleUnicycleParams<S> {
-    /// Whether every scalar and every entry in use is finite.
-    pub fn is_finite(&self) -> bool {
-        self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
-            && self
-                .obstacles
-                .as_slice()
-                .iter()
-                .all(|e| e.to_array().iter().all(|v| ::mpc_runtime::Real::is_finite(*v)))
-    }
 }
 ///What [`ObstacleUnicycle`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..15`), over the columns `[x, y]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -162,24 +62,6 @@ pub struct ObstacleUnicycleReference<S = f64> {
     /// The input applied before this step: the increments' starting point.
     pub previous_input: ObstacleUnicycleInput<S>,
 }
-impl<S: Copy + Default> Default for ObstacleUnicycleReference<S> {
-    fn default() -> Self {
-        Self {
-            track: [[S::default(); 2usize]; 15usize],
-            input: Default::default(),
-            previous_input: Default::default(),
-        }
-    }
-}
-impl<S: Copy + Default> ObstacleUnicycleReference<S> {
-    /// The same reference row at every stage.
-    pub fn constant(row: [S; 2usize]) -> Self {
-        Self {
-            track: [row; 15usize],
-            ..Default::default()
-        }
-    }
-}
 ///The answer of [`ObstacleUnicycle::solve`].
 pub type ObstacleUnicycleStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
@@ -188,372 +70,6 @@ pub type ObstacleUnicycleStep<T = f64> = ::mpc_runtime::mpc::Step<
     3usize,
     0usize,
 >;
-impl ObstacleUnicycle {
-    /// Number of states.
-    pub const STATES: usize = 3usize;
-    /// Number of inputs.
-    pub const INPUTS: usize = 2usize;
-    /// Number of scalar run-time parameters.
-    pub const PARAMS: usize = 0usize;
-    /// Prediction horizon `Np`.
-    pub const HORIZON: usize = 15usize;
-    /// Control moves `Nc` (the last one held to `Np`).
-    pub const MOVES: usize = 3usize;
-    /// Columns of the reference window.
-    pub const REFERENCE: usize = 2usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 0usize;
-    /// Slack variables (one per soft bound, side and stage).
-    pub const SLACKS: usize = 0usize;
-    /// Variables of the condensed QP: the moves, then the slacks.
-    pub const QP_VARIABLES: usize = 6usize;
-    /// General rows of the condensed QP: the soft rows, then the increment rows.
-    pub const QP_ROWS: usize = 0usize;
-    ///Penalty 0 at a state (and an entry of its array): its value, its gradient in its arguments `(x, y)` and their Hessian (packed lower triangle).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn penalty0<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        p: &[S; 0usize],
-        e: &[S; 3usize],
-    ) -> (S, [S; 2usize], [S; 3usize]) {
-        let t98: S = x[0] - e[0];
-        let t100: S = x[1] - e[1];
-        let t106: S = ::mpc_runtime::Scalar::sqrt(
-            t98 * t98 + t100 * t100 + S::constant(0.0001),
-        );
-        let t107: S = t106 - e[2];
-        let t110: S = ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t107 * t107);
-        let t111: S = t107 + t110;
-        let t116: S = S::constant(0.01) + t111 * t111 * S::constant(0.25);
-        let t116_inv: S = S::constant(1.0) / t116;
-        let t117: S = S::constant(0.5) * t116_inv;
-        let t255: S = S::constant(2.0) * t98;
-        let t256: S = S::constant(2.0) * t106;
-        let t256_inv: S = S::constant(1.0) / t256;
-        let t258: S = S::constant(2.0) * t107;
-        let t260: S = S::constant(2.0) * t110;
-        let t260_inv: S = S::constant(1.0) / t260;
-        let t263: S = S::constant(2.0) * t111;
-        let t269: S = S::constant(2.0) * t100;
-        let t279: S = t256_inv;
-        let t281: S = t258 * t279 * t260_inv;
-        let t282: S = t279 + t281;
-        let t284: S = S::constant(0.25) * (t263 * t282);
-        let t287: S = -(t117 * t284) * t116_inv;
-        let t331: S = t279 * (S::constant(2.0) * t279);
-        let t333: S = -t331 * t256_inv;
-        let t344: S = t284 * t287;
-        let t349: S = (-(t344
-            + t117
-                * (S::constant(0.25)
-                    * (t282 * (S::constant(2.0) * t282)
-                        + t263
-                            * (t333
-                                + (t331 + t258 * t333 - t281 * (S::constant(2.0) * t281))
-                                    * t260_inv)))) - t344) * t116_inv;
-        let t350: S = t255 * t287;
-        let t351: S = t269 * t287;
-        let t354: S = S::constant(2.0) * t287;
-        let t355: S = t349 * (t255 * t255) + t354;
-        let t402: S = t349 * (t255 * t269);
-        let t405: S = t354 + t349 * (t269 * t269);
-        (t117, [t350, t351], [t355, t402, t405])
-    }
-    ///Penalty 0's value alone (what the objective sums).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn penalty0_value<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        p: &[S; 0usize],
-        e: &[S; 3usize],
-    ) -> S {
-        let t98: S = x[0] - e[0];
-        let t100: S = x[1] - e[1];
-        let t107: S = ::mpc_runtime::Scalar::sqrt(
-            t98 * t98 + t100 * t100 + S::constant(0.0001),
-        ) - e[2];
-        let t111: S = t107
-            + ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t107 * t107);
-        let t117: S = S::constant(0.5)
-            / (S::constant(0.01) + t111 * t111 * S::constant(0.25));
-        t117
-    }
-    ///Penalty 0's value and gradient (what the objective's gradient sums), without its Hessian.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn penalty0_gradient<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        p: &[S; 0usize],
-        e: &[S; 3usize],
-    ) -> (S, [S; 2usize]) {
-        let t98: S = x[0] - e[0];
-        let t100: S = x[1] - e[1];
-        let t106: S = ::mpc_runtime::Scalar::sqrt(
-            t98 * t98 + t100 * t100 + S::constant(0.0001),
-        );
-        let t107: S = t106 - e[2];
-        let t110: S = ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t107 * t107);
-        let t111: S = t107 + t110;
-        let t116: S = S::constant(0.01) + t111 * t111 * S::constant(0.25);
-        let t116_inv: S = S::constant(1.0) / t116;
-        let t117: S = S::constant(0.5) * t116_inv;
-        let t279: S = S::constant(1.0) / (S::constant(2.0) * t106);
-        let t287: S = -(t117
-            * (S::constant(0.25)
-                * (S::constant(2.0) * t111
-                    * (t279
-                        + S::constant(2.0) * t107 * t279 / (S::constant(2.0) * t110)))))
-            * t116_inv;
-        let t350: S = S::constant(2.0) * t98 * t287;
-        let t351: S = S::constant(2.0) * t100 * t287;
-        (t117, [t350, t351])
-    }
-    ///The declared continuous dynamics: `x' = f(x, u, p)`.
-    #[allow(unused_variables, clippy::all)]
-    pub fn dynamics<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        u: &[S; 2usize],
-        p: &[S; 0usize],
-    ) -> [S; 3usize] {
-        let t2: S = x[2];
-        let t3: S = u[0];
-        let t4: S = u[1];
-        let t6: S = t3 * ::mpc_runtime::Scalar::cos(t2);
-        let t8: S = t3 * ::mpc_runtime::Scalar::sin(t2);
-        [t6, t8, t4]
-    }
-    /// The discrete model over one sample: the declared dynamics, discretised.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn step<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        u: &[S; 2usize],
-        p: &[S; 0usize],
-    ) -> [S; 3usize] {
-        let t2: S = x[2];
-        let t3: S = u[0];
-        let t4: S = u[1];
-        let t14: S = t4 * S::constant(0.025);
-        let t15: S = t2 + t14;
-        let t17: S = t3 * ::mpc_runtime::Scalar::cos(t15);
-        let t19: S = t3 * ::mpc_runtime::Scalar::sin(t15);
-        let t29: S = t4 * S::constant(0.05);
-        let t30: S = t2 + t29;
-        let t53: S = S::constant(0.008333333333333333)
-            * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
-        let t54: S = t2 + t53;
-        let t63: S = t14 + t54;
-        let t65: S = t3 * ::mpc_runtime::Scalar::cos(t63);
-        let t67: S = t3 * ::mpc_runtime::Scalar::sin(t63);
-        let t76: S = t29 + t54;
-        let t86: S = x[0]
-            + (t3 * ::mpc_runtime::Scalar::cos(t30)
-                + (t3 * ::mpc_runtime::Scalar::cos(t2) + (t17 + t17) * S::constant(2.0)))
-                * S::constant(0.008333333333333333)
-            + S::constant(0.008333333333333333)
-                * (t3 * ::mpc_runtime::Scalar::cos(t76)
-                    + (t3 * ::mpc_runtime::Scalar::cos(t54)
-                        + S::constant(2.0) * (t65 + t65)));
-        let t92: S = x[1]
-            + S::constant(0.008333333333333333)
-                * (t3 * ::mpc_runtime::Scalar::sin(t30)
-                    + (t3 * ::mpc_runtime::Scalar::sin(t2)
-                        + S::constant(2.0) * (t19 + t19)))
-            + S::constant(0.008333333333333333)
-                * (t3 * ::mpc_runtime::Scalar::sin(t76)
-                    + (t3 * ::mpc_runtime::Scalar::sin(t54)
-                        + S::constant(2.0) * (t67 + t67)));
-        let t93: S = t53 + t54;
-        [t86, t92, t93]
-    }
-    /// The declared outputs.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn outputs<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        p: &[S; 0usize],
-    ) -> [S; 0usize] {
-        []
-    }
-    ///The step and its Jacobian's 6 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn linearize<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        u: &[S; 2usize],
-        p: &[S; 0usize],
-    ) -> ([S; 3usize], [S; 6usize]) {
-        let t2: S = x[2];
-        let t3: S = u[0];
-        let t4: S = u[1];
-        let t5: S = ::mpc_runtime::Scalar::cos(t2);
-        let t7: S = ::mpc_runtime::Scalar::sin(t2);
-        let t14: S = t4 * S::constant(0.025);
-        let t15: S = t2 + t14;
-        let t16: S = ::mpc_runtime::Scalar::cos(t15);
-        let t17: S = t3 * t16;
-        let t18: S = ::mpc_runtime::Scalar::sin(t15);
-        let t19: S = t3 * t18;
-        let t29: S = t4 * S::constant(0.05);
-        let t30: S = t2 + t29;
-        let t31: S = ::mpc_runtime::Scalar::cos(t30);
-        let t33: S = ::mpc_runtime::Scalar::sin(t30);
-        let t41: S = (t3 * t31 + (t3 * t5 + (t17 + t17) * S::constant(2.0)))
-            * S::constant(0.008333333333333333);
-        let t53: S = S::constant(0.008333333333333333)
-            * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
-        let t54: S = t2 + t53;
-        let t55: S = ::mpc_runtime::Scalar::cos(t54);
-        let t57: S = ::mpc_runtime::Scalar::sin(t54);
-        let t63: S = t14 + t54;
-        let t64: S = ::mpc_runtime::Scalar::cos(t63);
-        let t65: S = t3 * t64;
-        let t66: S = ::mpc_runtime::Scalar::sin(t63);
-        let t67: S = t3 * t66;
-        let t76: S = t29 + t54;
-        let t77: S = ::mpc_runtime::Scalar::cos(t76);
-        let t79: S = ::mpc_runtime::Scalar::sin(t76);
-        let t85: S = S::constant(0.008333333333333333)
-            * (t3 * t77 + (t3 * t55 + S::constant(2.0) * (t65 + t65)));
-        let t86: S = x[0] + t41 + t85;
-        let t92: S = x[1]
-            + S::constant(0.008333333333333333)
-                * (t3 * t33 + (t3 * t7 + S::constant(2.0) * (t19 + t19)))
-            + S::constant(0.008333333333333333)
-                * (t3 * t79 + (t3 * t57 + S::constant(2.0) * (t67 + t67)));
-        let t93: S = t53 + t54;
-        let t123: S = -t18;
-        let t124: S = t3 * t123;
-        let t127: S = -t33;
-        let t134: S = -t57;
-        let t139: S = -t66;
-        let t140: S = t3 * t139;
-        let t147: S = -t79;
-        let t154: S = S::constant(0.008333333333333333)
-            * (t3 * t127 + (t3 * -t7 + S::constant(2.0) * (t124 + t124)))
-            + S::constant(0.008333333333333333)
-                * (t3 * t147 + (t3 * t134 + S::constant(2.0) * (t140 + t140)));
-        let t155: S = t41 + t85;
-        let t189: S = S::constant(0.008333333333333333)
-            * (t31 + (t5 + S::constant(2.0) * (t16 + t16)))
-            + S::constant(0.008333333333333333)
-                * (t77 + (t55 + S::constant(2.0) * (t64 + t64)));
-        let t195: S = S::constant(0.008333333333333333)
-            * (t33 + (t7 + S::constant(2.0) * (t18 + t18)))
-            + S::constant(0.008333333333333333)
-                * (t79 + (t57 + S::constant(2.0) * (t66 + t66)));
-        let t197: S = t3 * (S::constant(0.025) * t123);
-        let t198: S = t3 * (S::constant(0.025) * t16);
-        let t227: S = t3 * (t139 * S::constant(0.07500000000000001));
-        let t229: S = t3 * (t64 * S::constant(0.07500000000000001));
-        let t248: S = S::constant(0.008333333333333333)
-            * (t3 * (S::constant(0.05) * t127) + S::constant(2.0) * (t197 + t197))
-            + S::constant(0.008333333333333333)
-                * (t3 * (t147 * S::constant(0.1))
-                    + (t3 * (S::constant(0.05) * t134)
-                        + S::constant(2.0) * (t227 + t227)));
-        let t254: S = S::constant(0.008333333333333333)
-            * (t3 * (S::constant(0.05) * t31) + S::constant(2.0) * (t198 + t198))
-            + S::constant(0.008333333333333333)
-                * (t3 * (t77 * S::constant(0.1))
-                    + (t3 * (S::constant(0.05) * t55)
-                        + S::constant(2.0) * (t229 + t229)));
-        ([t86, t92, t93], [t154, t155, t189, t248, t195, t254])
-    }
-    ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn observe<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        p: &[S; 0usize],
-    ) -> ([S; 2usize], [S; 0usize]) {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        ([t0, t1], [])
-    }
-    /// The observed quantities alone (what the objective needs).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn observed<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        p: &[S; 0usize],
-    ) -> [S; 2usize] {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        [t0, t1]
-    }
-}
-impl<T> ::mpc_runtime::mpc::Model for ObstacleUnicycle<T> {
-    const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
-        name: "ObstacleUnicycle",
-        states: &["x", "y", "theta"],
-        inputs: &["v", "w"],
-        params: &[],
-        outputs: &[],
-        prediction: 15usize,
-        control: 3usize,
-        reference: &[
-            ::mpc_runtime::mpc::Quantity::State(0usize),
-            ::mpc_runtime::mpc::Quantity::State(1usize),
-        ],
-        track: &[
-            (::mpc_runtime::mpc::Quantity::State(0usize), 5f64),
-            (::mpc_runtime::mpc::Quantity::State(1usize), 5f64),
-        ],
-        terminal: &[],
-        input_weight: &[0.1f64, 0.1f64],
-        input_rate_weight: &[0.05f64, 0.05f64],
-        bounds: &[
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
-                lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
-                upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
-                soft: None,
-            },
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
-                lower: ::mpc_runtime::mpc::Limit::Constant(-1.5f64),
-                upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
-                soft: None,
-            },
-        ],
-        penalties: &[Some(0usize)],
-        arrays: &[("obstacles", 4usize, &["ox", "oy", "radius"])],
-        mode: ::mpc_runtime::mpc::Mode::Sqp {
-            max_iter: 200usize,
-            tol: 0.000000001f64,
-        },
-        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
-    };
-    fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
-        let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
-        let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
-        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-        next.copy_from_slice(&ObstacleUnicycle::step(&x, &u, &p));
-    }
-    fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
-        let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-        y.copy_from_slice(&ObstacleUnicycle::outputs(&x, &p));
-    }
-    #[allow(unused_variables)]
-    fn penalty<S: ::mpc_runtime::Scalar>(j: usize, x: &[S], p: &[S], entry: &[S]) -> S {
-        let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-        match j {
-            0usize => {
-                ObstacleUnicycle::penalty0(
-                        &x,
-                        &p,
-                        &::core::array::from_fn::<S, 3usize, _>(|i| entry[i]),
-                    )
-                    .0
-            }
-            _ => panic!("penalty {j} of {}", 1usize),
-        }
-    }
-}
 ///The kernels of [`ObstacleUnicycle`]'s problem and their workspace.
 #[derive(Clone, Debug)]
 struct ObstacleUnicycleKernels<T> {
@@ -564,1609 +80,2115 @@ struct ObstacleUnicycleKernels<T> {
     pen0_h: [[T; 3usize]; 15usize],
     pen0_g: [[T; 2usize]; 15usize],
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-for ObstacleUnicycleKernels<T> {
-    fn default() -> Self {
-        Self {
-            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
-            jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
-            obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
-            pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-            pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-        }
-    }
-}
 #[allow(clippy::all, unused_variables, unused_mut)]
-impl<
-    T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-> ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 6usize, 0usize>
-for ObstacleUnicycleKernels<T> {
-    type State = ObstacleUnicycleState<T>;
-    type Reference = ObstacleUnicycleReference<T>;
-    type Params = ObstacleUnicycleParams<T>;
-    type States = [[T; 3usize]; 15usize];
-    const LINEARIZATION_OPERATIONS: usize = ObstacleUnicycle::GENERATED_OPERATIONS;
-    const GRADIENT_OPERATIONS: usize = ObstacleUnicycle::GRADIENT_OPERATIONS;
-    const OBJECTIVE_OPERATIONS: usize = ObstacleUnicycle::OBJECTIVE_OPERATIONS;
-    fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>) {}
-    fn check(
-        state: &ObstacleUnicycleState<T>,
-        reference: &ObstacleUnicycleReference<T>,
-        params: &ObstacleUnicycleParams<T>,
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
-        use ::mpc_runtime::mpc::{Argument, SolveError};
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
-        if !finite(&state.to_array()) {
-            return Err(SolveError::NonFinite(Argument::State));
+const _: () = {
+    impl<S: Copy> ObstacleUnicycleState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 3usize] {
+            [self.x, self.y, self.theta]
         }
-        if !reference.track.iter().all(|r| finite(r))
-            || !finite(&reference.input.to_array())
-        {
-            return Err(SolveError::NonFinite(Argument::Reference));
-        }
-        if !finite(&reference.previous_input.to_array()) {
-            return Err(SolveError::NonFinite(Argument::PreviousInput));
-        }
-        if !params.is_finite() {
-            return Err(SolveError::NonFinite(Argument::Params));
-        }
-        Ok(())
-    }
-    #[inline(always)]
-    fn linearize(
-        &mut self,
-        moves: &[[T; 2usize]; 3usize],
-        state: &ObstacleUnicycleState<T>,
-        reference: &ObstacleUnicycleReference<T>,
-        params: &ObstacleUnicycleParams<T>,
-    ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
-        };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..15usize {
-            let u = moves[k.min(2usize)];
-            let (next, jac) = ObstacleUnicycle::linearize(&self.xbar[k], &u, &p);
-            finite_model = finite_model & finite(&jac);
-            self.jac[k] = jac;
-            let (obs, obs_jac) = ObstacleUnicycle::observe(&next, &p);
-            finite_model = finite_model & finite(&next) & finite(&obs)
-                & finite(&obs_jac);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(5.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(5.0) * e * e;
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            let mut h = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
-            let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
-            for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
-                let (value, grad, hess) = ObstacleUnicycle::penalty0(&next, &p, &e);
-                cost += value;
-                let hess = ::mpc_runtime::__private::clip_psd::<
-                    T,
-                    2usize,
-                    3usize,
-                >(&hess);
-                for i in 0..3usize {
-                    h[i] += hess[i];
-                }
-                for i in 0..2usize {
-                    g[i] += grad[i];
-                }
-            }
-            finite_model = finite_model & finite(&h) & finite(&g);
-            self.pen0_h[k] = h;
-            self.pen0_g[k] = g;
-            self.xbar[k + 1] = next;
-        }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
-        }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
-        }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        Ok(cost)
-    }
-    #[inline(always)]
-    fn condense(
-        &mut self,
-        qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &ObstacleUnicycleReference<T>,
-    ) {
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        {
-            let c0: T = moves[0][0];
-            let c1: T = moves[0][1];
-            let c2: T = moves[1][0];
-            let c3: T = moves[1][1];
-            let c4: T = moves[2][0];
-            let c5: T = moves[2][1];
-            let c13: T = uref[0] * T::constant(-0.2);
-            let c17: T = uref[1] * T::constant(-0.2);
-            let c23: T = c2 * T::constant(-0.1);
-            let c27: T = c3 * T::constant(-0.1);
-            let c50: T = self.jac[0][2];
-            let c51: T = self.jac[0][3];
-            let c52: T = self.jac[0][4];
-            let c53: T = self.jac[0][5];
-            let c59: T = self.pen0_h[0][0];
-            let c60: T = self.pen0_h[0][1];
-            let c61: T = self.pen0_h[0][2];
-            let c62: T = self.pen0_g[0][0];
-            let c63: T = self.pen0_g[0][1];
-            let c72: T = self.obs[0][0] - reference.track[0][0];
-            let c74: T = c50 * T::constant(10.0);
-            let c77: T = c50 * c74;
-            let c79: T = c51 * T::constant(10.0);
-            let c85: T = self.obs[0][1] - reference.track[0][1];
-            let c86: T = c52 * T::constant(10.0);
-            let c89: T = c52 * c86;
-            let c91: T = c53 * T::constant(10.0);
-            let c100: T = c50 * c59 + c52 * c60;
-            let c106: T = c50 * c60 + c52 * c61;
-            let c132: T = self.jac[1][2];
-            let c133: T = self.jac[1][3];
-            let c134: T = self.jac[1][4];
-            let c135: T = self.jac[1][5];
-            let c140: T = self.pen0_h[1][0];
-            let c141: T = self.pen0_h[1][1];
-            let c142: T = self.pen0_h[1][2];
-            let c143: T = self.pen0_g[1][0];
-            let c144: T = self.pen0_g[1][1];
-            let c146: T = c51 + T::constant(0.1) * self.jac[1][0];
-            let c148: T = c53 + T::constant(0.1) * self.jac[1][1];
-            let c163: T = self.obs[1][0] - reference.track[1][0];
-            let c167: T = T::constant(10.0) * c146;
-            let c174: T = T::constant(10.0) * c132;
-            let c177: T = c50 * c174;
-            let c180: T = c132 * c174;
-            let c182: T = T::constant(10.0) * c133;
-            let c191: T = self.obs[1][1] - reference.track[1][1];
-            let c195: T = T::constant(10.0) * c148;
-            let c202: T = T::constant(10.0) * c134;
-            let c205: T = c52 * c202;
-            let c209: T = c134 * c202;
-            let c211: T = T::constant(10.0) * c135;
-            let c224: T = c50 * c140 + c52 * c141;
-            let c227: T = c140 * c146 + c141 * c148;
-            let c230: T = c132 * c140 + c134 * c141;
-            let c236: T = c50 * c141 + c52 * c142;
-            let c239: T = c141 * c146 + c142 * c148;
-            let c242: T = c132 * c141 + c134 * c142;
-            let c304: T = self.jac[2][2];
-            let c305: T = self.jac[2][3];
-            let c306: T = self.jac[2][4];
-            let c307: T = self.jac[2][5];
-            let c312: T = self.pen0_h[2][0];
-            let c313: T = self.pen0_h[2][1];
-            let c314: T = self.pen0_h[2][2];
-            let c315: T = self.pen0_g[2][0];
-            let c316: T = self.pen0_g[2][1];
-            let c317: T = T::constant(0.1) * self.jac[2][0];
-            let c318: T = c146 + c317;
-            let c319: T = c133 + c317;
-            let c320: T = T::constant(0.1) * self.jac[2][1];
-            let c321: T = c148 + c320;
-            let c322: T = c135 + c320;
-            let c343: T = self.obs[2][0] - reference.track[2][0];
-            let c347: T = T::constant(10.0) * c318;
-            let c360: T = T::constant(10.0) * c319;
-            let c371: T = T::constant(10.0) * c304;
-            let c381: T = T::constant(10.0) * c305;
-            let c392: T = self.obs[2][1] - reference.track[2][1];
-            let c396: T = T::constant(10.0) * c321;
-            let c409: T = T::constant(10.0) * c322;
-            let c420: T = T::constant(10.0) * c306;
-            let c433: T = T::constant(10.0) * c307;
-            let c450: T = c50 * c312 + c52 * c313;
-            let c453: T = c312 * c318 + c313 * c321;
-            let c456: T = c132 * c312 + c134 * c313;
-            let c459: T = c312 * c319 + c313 * c322;
-            let c462: T = c304 * c312 + c306 * c313;
-            let c468: T = c50 * c313 + c52 * c314;
-            let c471: T = c313 * c318 + c314 * c321;
-            let c474: T = c132 * c313 + c134 * c314;
-            let c477: T = c313 * c319 + c314 * c322;
-            let c480: T = c304 * c313 + c306 * c314;
-            let c602: T = self.pen0_h[3][0];
-            let c603: T = self.pen0_h[3][1];
-            let c604: T = self.pen0_h[3][2];
-            let c605: T = self.pen0_g[3][0];
-            let c606: T = self.pen0_g[3][1];
-            let c607: T = T::constant(0.1) * self.jac[3][0];
-            let c608: T = c318 + c607;
-            let c609: T = c319 + c607;
-            let c610: T = c304 + self.jac[3][2];
-            let c612: T = self.jac[3][3] + (c305 + c607);
-            let c613: T = T::constant(0.1) * self.jac[3][1];
-            let c614: T = c321 + c613;
-            let c615: T = c322 + c613;
-            let c616: T = c306 + self.jac[3][4];
-            let c618: T = self.jac[3][5] + (c307 + c613);
-            let c640: T = self.obs[3][0] - reference.track[3][0];
-            let c644: T = T::constant(10.0) * c608;
-            let c657: T = T::constant(10.0) * c609;
-            let c668: T = T::constant(10.0) * c610;
-            let c681: T = T::constant(10.0) * c612;
-            let c696: T = self.obs[3][1] - reference.track[3][1];
-            let c700: T = T::constant(10.0) * c614;
-            let c713: T = T::constant(10.0) * c615;
-            let c724: T = T::constant(10.0) * c616;
-            let c737: T = T::constant(10.0) * c618;
-            let c754: T = c50 * c602 + c52 * c603;
-            let c757: T = c602 * c608 + c603 * c614;
-            let c760: T = c132 * c602 + c134 * c603;
-            let c763: T = c602 * c609 + c603 * c615;
-            let c766: T = c602 * c610 + c603 * c616;
-            let c772: T = c50 * c603 + c52 * c604;
-            let c775: T = c603 * c608 + c604 * c614;
-            let c778: T = c132 * c603 + c134 * c604;
-            let c781: T = c603 * c609 + c604 * c615;
-            let c784: T = c603 * c610 + c604 * c616;
-            let c896: T = self.jac[4][0];
-            let c897: T = self.jac[4][1];
-            let c906: T = self.pen0_h[4][0];
-            let c907: T = self.pen0_h[4][1];
-            let c908: T = self.pen0_h[4][2];
-            let c909: T = self.pen0_g[4][0];
-            let c910: T = self.pen0_g[4][1];
-            let c911: T = T::constant(0.1) * c896;
-            let c912: T = c608 + c911;
-            let c913: T = c609 + c911;
-            let c914: T = c610 + self.jac[4][2];
-            let c917: T = self.jac[4][3] + (c612 + T::constant(0.2) * c896);
-            let c918: T = T::constant(0.1) * c897;
-            let c919: T = c614 + c918;
-            let c920: T = c615 + c918;
-            let c921: T = c616 + self.jac[4][4];
-            let c924: T = self.jac[4][5] + (c618 + T::constant(0.2) * c897);
-            let c945: T = self.obs[4][0] - reference.track[4][0];
-            let c949: T = T::constant(10.0) * c912;
-            let c962: T = T::constant(10.0) * c913;
-            let c973: T = T::constant(10.0) * c914;
-            let c986: T = T::constant(10.0) * c917;
-            let c1001: T = self.obs[4][1] - reference.track[4][1];
-            let c1005: T = T::constant(10.0) * c919;
-            let c1018: T = T::constant(10.0) * c920;
-            let c1029: T = T::constant(10.0) * c921;
-            let c1042: T = T::constant(10.0) * c924;
-            let c1059: T = c50 * c906 + c52 * c907;
-            let c1062: T = c906 * c912 + c907 * c919;
-            let c1065: T = c132 * c906 + c134 * c907;
-            let c1068: T = c906 * c913 + c907 * c920;
-            let c1071: T = c906 * c914 + c907 * c921;
-            let c1077: T = c50 * c907 + c52 * c908;
-            let c1080: T = c907 * c912 + c908 * c919;
-            let c1083: T = c132 * c907 + c134 * c908;
-            let c1086: T = c907 * c913 + c908 * c920;
-            let c1089: T = c907 * c914 + c908 * c921;
-            let c1201: T = self.jac[5][0];
-            let c1202: T = self.jac[5][1];
-            let c1211: T = self.pen0_h[5][0];
-            let c1212: T = self.pen0_h[5][1];
-            let c1213: T = self.pen0_h[5][2];
-            let c1214: T = self.pen0_g[5][0];
-            let c1215: T = self.pen0_g[5][1];
-            let c1216: T = T::constant(0.1) * c1201;
-            let c1217: T = c912 + c1216;
-            let c1218: T = c913 + c1216;
-            let c1219: T = c914 + self.jac[5][2];
-            let c1222: T = self.jac[5][3]
-                + (c917 + T::constant(0.30000000000000004) * c1201);
-            let c1223: T = T::constant(0.1) * c1202;
-            let c1224: T = c919 + c1223;
-            let c1225: T = c920 + c1223;
-            let c1226: T = c921 + self.jac[5][4];
-            let c1229: T = self.jac[5][5]
-                + (c924 + T::constant(0.30000000000000004) * c1202);
-            let c1250: T = self.obs[5][0] - reference.track[5][0];
-            let c1254: T = T::constant(10.0) * c1217;
-            let c1267: T = T::constant(10.0) * c1218;
-            let c1278: T = T::constant(10.0) * c1219;
-            let c1291: T = T::constant(10.0) * c1222;
-            let c1306: T = self.obs[5][1] - reference.track[5][1];
-            let c1310: T = T::constant(10.0) * c1224;
-            let c1323: T = T::constant(10.0) * c1225;
-            let c1334: T = T::constant(10.0) * c1226;
-            let c1347: T = T::constant(10.0) * c1229;
-            let c1364: T = c50 * c1211 + c52 * c1212;
-            let c1367: T = c1211 * c1217 + c1212 * c1224;
-            let c1370: T = c132 * c1211 + c134 * c1212;
-            let c1373: T = c1211 * c1218 + c1212 * c1225;
-            let c1376: T = c1211 * c1219 + c1212 * c1226;
-            let c1382: T = c50 * c1212 + c52 * c1213;
-            let c1385: T = c1212 * c1217 + c1213 * c1224;
-            let c1388: T = c132 * c1212 + c134 * c1213;
-            let c1391: T = c1212 * c1218 + c1213 * c1225;
-            let c1394: T = c1212 * c1219 + c1213 * c1226;
-            let c1506: T = self.jac[6][0];
-            let c1507: T = self.jac[6][1];
-            let c1516: T = self.pen0_h[6][0];
-            let c1517: T = self.pen0_h[6][1];
-            let c1518: T = self.pen0_h[6][2];
-            let c1519: T = self.pen0_g[6][0];
-            let c1520: T = self.pen0_g[6][1];
-            let c1521: T = T::constant(0.1) * c1506;
-            let c1522: T = c1217 + c1521;
-            let c1523: T = c1218 + c1521;
-            let c1524: T = c1219 + self.jac[6][2];
-            let c1527: T = self.jac[6][3] + (c1222 + T::constant(0.4) * c1506);
-            let c1528: T = T::constant(0.1) * c1507;
-            let c1529: T = c1224 + c1528;
-            let c1530: T = c1225 + c1528;
-            let c1531: T = c1226 + self.jac[6][4];
-            let c1534: T = self.jac[6][5] + (c1229 + T::constant(0.4) * c1507);
-            let c1556: T = self.obs[6][0] - reference.track[6][0];
-            let c1560: T = T::constant(10.0) * c1522;
-            let c1573: T = T::constant(10.0) * c1523;
-            let c1584: T = T::constant(10.0) * c1524;
-            let c1597: T = T::constant(10.0) * c1527;
-            let c1612: T = self.obs[6][1] - reference.track[6][1];
-            let c1616: T = T::constant(10.0) * c1529;
-            let c1629: T = T::constant(10.0) * c1530;
-            let c1640: T = T::constant(10.0) * c1531;
-            let c1653: T = T::constant(10.0) * c1534;
-            let c1670: T = c50 * c1516 + c52 * c1517;
-            let c1673: T = c1516 * c1522 + c1517 * c1529;
-            let c1676: T = c132 * c1516 + c134 * c1517;
-            let c1679: T = c1516 * c1523 + c1517 * c1530;
-            let c1682: T = c1516 * c1524 + c1517 * c1531;
-            let c1688: T = c50 * c1517 + c52 * c1518;
-            let c1691: T = c1517 * c1522 + c1518 * c1529;
-            let c1694: T = c132 * c1517 + c134 * c1518;
-            let c1697: T = c1517 * c1523 + c1518 * c1530;
-            let c1700: T = c1517 * c1524 + c1518 * c1531;
-            let c1812: T = self.jac[7][0];
-            let c1813: T = self.jac[7][1];
-            let c1822: T = self.pen0_h[7][0];
-            let c1823: T = self.pen0_h[7][1];
-            let c1824: T = self.pen0_h[7][2];
-            let c1825: T = self.pen0_g[7][0];
-            let c1826: T = self.pen0_g[7][1];
-            let c1827: T = T::constant(0.1) * c1812;
-            let c1828: T = c1522 + c1827;
-            let c1829: T = c1523 + c1827;
-            let c1830: T = c1524 + self.jac[7][2];
-            let c1833: T = self.jac[7][3] + (c1527 + T::constant(0.5) * c1812);
-            let c1834: T = T::constant(0.1) * c1813;
-            let c1835: T = c1529 + c1834;
-            let c1836: T = c1530 + c1834;
-            let c1837: T = c1531 + self.jac[7][4];
-            let c1840: T = self.jac[7][5] + (c1534 + T::constant(0.5) * c1813);
-            let c1862: T = self.obs[7][0] - reference.track[7][0];
-            let c1866: T = T::constant(10.0) * c1828;
-            let c1879: T = T::constant(10.0) * c1829;
-            let c1890: T = T::constant(10.0) * c1830;
-            let c1903: T = T::constant(10.0) * c1833;
-            let c1918: T = self.obs[7][1] - reference.track[7][1];
-            let c1922: T = T::constant(10.0) * c1835;
-            let c1935: T = T::constant(10.0) * c1836;
-            let c1946: T = T::constant(10.0) * c1837;
-            let c1959: T = T::constant(10.0) * c1840;
-            let c1976: T = c50 * c1822 + c52 * c1823;
-            let c1979: T = c1822 * c1828 + c1823 * c1835;
-            let c1982: T = c132 * c1822 + c134 * c1823;
-            let c1985: T = c1822 * c1829 + c1823 * c1836;
-            let c1988: T = c1822 * c1830 + c1823 * c1837;
-            let c1994: T = c50 * c1823 + c52 * c1824;
-            let c1997: T = c1823 * c1828 + c1824 * c1835;
-            let c2000: T = c132 * c1823 + c134 * c1824;
-            let c2003: T = c1823 * c1829 + c1824 * c1836;
-            let c2006: T = c1823 * c1830 + c1824 * c1837;
-            let c2118: T = self.jac[8][0];
-            let c2119: T = self.jac[8][1];
-            let c2128: T = self.pen0_h[8][0];
-            let c2129: T = self.pen0_h[8][1];
-            let c2130: T = self.pen0_h[8][2];
-            let c2131: T = self.pen0_g[8][0];
-            let c2132: T = self.pen0_g[8][1];
-            let c2133: T = T::constant(0.1) * c2118;
-            let c2134: T = c1828 + c2133;
-            let c2135: T = c1829 + c2133;
-            let c2136: T = c1830 + self.jac[8][2];
-            let c2139: T = self.jac[8][3] + (c1833 + T::constant(0.6) * c2118);
-            let c2140: T = T::constant(0.1) * c2119;
-            let c2141: T = c1835 + c2140;
-            let c2142: T = c1836 + c2140;
-            let c2143: T = c1837 + self.jac[8][4];
-            let c2146: T = self.jac[8][5] + (c1840 + T::constant(0.6) * c2119);
-            let c2168: T = self.obs[8][0] - reference.track[8][0];
-            let c2172: T = T::constant(10.0) * c2134;
-            let c2185: T = T::constant(10.0) * c2135;
-            let c2196: T = T::constant(10.0) * c2136;
-            let c2209: T = T::constant(10.0) * c2139;
-            let c2224: T = self.obs[8][1] - reference.track[8][1];
-            let c2228: T = T::constant(10.0) * c2141;
-            let c2241: T = T::constant(10.0) * c2142;
-            let c2252: T = T::constant(10.0) * c2143;
-            let c2265: T = T::constant(10.0) * c2146;
-            let c2282: T = c50 * c2128 + c52 * c2129;
-            let c2285: T = c2128 * c2134 + c2129 * c2141;
-            let c2288: T = c132 * c2128 + c134 * c2129;
-            let c2291: T = c2128 * c2135 + c2129 * c2142;
-            let c2294: T = c2128 * c2136 + c2129 * c2143;
-            let c2300: T = c50 * c2129 + c52 * c2130;
-            let c2303: T = c2129 * c2134 + c2130 * c2141;
-            let c2306: T = c132 * c2129 + c134 * c2130;
-            let c2309: T = c2129 * c2135 + c2130 * c2142;
-            let c2312: T = c2129 * c2136 + c2130 * c2143;
-            let c2424: T = self.jac[9][0];
-            let c2425: T = self.jac[9][1];
-            let c2434: T = self.pen0_h[9][0];
-            let c2435: T = self.pen0_h[9][1];
-            let c2436: T = self.pen0_h[9][2];
-            let c2437: T = self.pen0_g[9][0];
-            let c2438: T = self.pen0_g[9][1];
-            let c2439: T = T::constant(0.1) * c2424;
-            let c2440: T = c2134 + c2439;
-            let c2441: T = c2135 + c2439;
-            let c2442: T = c2136 + self.jac[9][2];
-            let c2445: T = self.jac[9][3] + (c2139 + T::constant(0.7) * c2424);
-            let c2446: T = T::constant(0.1) * c2425;
-            let c2447: T = c2141 + c2446;
-            let c2448: T = c2142 + c2446;
-            let c2449: T = c2143 + self.jac[9][4];
-            let c2452: T = self.jac[9][5] + (c2146 + T::constant(0.7) * c2425);
-            let c2474: T = self.obs[9][0] - reference.track[9][0];
-            let c2478: T = T::constant(10.0) * c2440;
-            let c2491: T = T::constant(10.0) * c2441;
-            let c2502: T = T::constant(10.0) * c2442;
-            let c2515: T = T::constant(10.0) * c2445;
-            let c2530: T = self.obs[9][1] - reference.track[9][1];
-            let c2534: T = T::constant(10.0) * c2447;
-            let c2547: T = T::constant(10.0) * c2448;
-            let c2558: T = T::constant(10.0) * c2449;
-            let c2571: T = T::constant(10.0) * c2452;
-            let c2588: T = c50 * c2434 + c52 * c2435;
-            let c2591: T = c2434 * c2440 + c2435 * c2447;
-            let c2594: T = c132 * c2434 + c134 * c2435;
-            let c2597: T = c2434 * c2441 + c2435 * c2448;
-            let c2600: T = c2434 * c2442 + c2435 * c2449;
-            let c2606: T = c50 * c2435 + c52 * c2436;
-            let c2609: T = c2435 * c2440 + c2436 * c2447;
-            let c2612: T = c132 * c2435 + c134 * c2436;
-            let c2615: T = c2435 * c2441 + c2436 * c2448;
-            let c2618: T = c2435 * c2442 + c2436 * c2449;
-            let c2730: T = self.jac[10][0];
-            let c2731: T = self.jac[10][1];
-            let c2740: T = self.pen0_h[10][0];
-            let c2741: T = self.pen0_h[10][1];
-            let c2742: T = self.pen0_h[10][2];
-            let c2743: T = self.pen0_g[10][0];
-            let c2744: T = self.pen0_g[10][1];
-            let c2745: T = T::constant(0.1) * c2730;
-            let c2746: T = c2440 + c2745;
-            let c2747: T = c2441 + c2745;
-            let c2748: T = c2442 + self.jac[10][2];
-            let c2751: T = self.jac[10][3]
-                + (c2445 + T::constant(0.7999999999999999) * c2730);
-            let c2752: T = T::constant(0.1) * c2731;
-            let c2753: T = c2447 + c2752;
-            let c2754: T = c2448 + c2752;
-            let c2755: T = c2449 + self.jac[10][4];
-            let c2758: T = self.jac[10][5]
-                + (c2452 + T::constant(0.7999999999999999) * c2731);
-            let c2780: T = self.obs[10][0] - reference.track[10][0];
-            let c2784: T = T::constant(10.0) * c2746;
-            let c2797: T = T::constant(10.0) * c2747;
-            let c2808: T = T::constant(10.0) * c2748;
-            let c2821: T = T::constant(10.0) * c2751;
-            let c2836: T = self.obs[10][1] - reference.track[10][1];
-            let c2840: T = T::constant(10.0) * c2753;
-            let c2853: T = T::constant(10.0) * c2754;
-            let c2864: T = T::constant(10.0) * c2755;
-            let c2877: T = T::constant(10.0) * c2758;
-            let c2894: T = c50 * c2740 + c52 * c2741;
-            let c2897: T = c2740 * c2746 + c2741 * c2753;
-            let c2900: T = c132 * c2740 + c134 * c2741;
-            let c2903: T = c2740 * c2747 + c2741 * c2754;
-            let c2906: T = c2740 * c2748 + c2741 * c2755;
-            let c2912: T = c50 * c2741 + c52 * c2742;
-            let c2915: T = c2741 * c2746 + c2742 * c2753;
-            let c2918: T = c132 * c2741 + c134 * c2742;
-            let c2921: T = c2741 * c2747 + c2742 * c2754;
-            let c2924: T = c2741 * c2748 + c2742 * c2755;
-            let c3036: T = self.jac[11][0];
-            let c3037: T = self.jac[11][1];
-            let c3046: T = self.pen0_h[11][0];
-            let c3047: T = self.pen0_h[11][1];
-            let c3048: T = self.pen0_h[11][2];
-            let c3049: T = self.pen0_g[11][0];
-            let c3050: T = self.pen0_g[11][1];
-            let c3051: T = T::constant(0.1) * c3036;
-            let c3052: T = c2746 + c3051;
-            let c3053: T = c2747 + c3051;
-            let c3054: T = c2748 + self.jac[11][2];
-            let c3057: T = self.jac[11][3]
-                + (c2751 + T::constant(0.8999999999999999) * c3036);
-            let c3058: T = T::constant(0.1) * c3037;
-            let c3059: T = c2753 + c3058;
-            let c3060: T = c2754 + c3058;
-            let c3061: T = c2755 + self.jac[11][4];
-            let c3064: T = self.jac[11][5]
-                + (c2758 + T::constant(0.8999999999999999) * c3037);
-            let c3086: T = self.obs[11][0] - reference.track[11][0];
-            let c3090: T = T::constant(10.0) * c3052;
-            let c3103: T = T::constant(10.0) * c3053;
-            let c3114: T = T::constant(10.0) * c3054;
-            let c3127: T = T::constant(10.0) * c3057;
-            let c3142: T = self.obs[11][1] - reference.track[11][1];
-            let c3146: T = T::constant(10.0) * c3059;
-            let c3159: T = T::constant(10.0) * c3060;
-            let c3170: T = T::constant(10.0) * c3061;
-            let c3183: T = T::constant(10.0) * c3064;
-            let c3200: T = c50 * c3046 + c52 * c3047;
-            let c3203: T = c3046 * c3052 + c3047 * c3059;
-            let c3206: T = c132 * c3046 + c134 * c3047;
-            let c3209: T = c3046 * c3053 + c3047 * c3060;
-            let c3212: T = c3046 * c3054 + c3047 * c3061;
-            let c3218: T = c50 * c3047 + c52 * c3048;
-            let c3221: T = c3047 * c3052 + c3048 * c3059;
-            let c3224: T = c132 * c3047 + c134 * c3048;
-            let c3227: T = c3047 * c3053 + c3048 * c3060;
-            let c3230: T = c3047 * c3054 + c3048 * c3061;
-            let c3342: T = self.jac[12][0];
-            let c3343: T = self.jac[12][1];
-            let c3352: T = self.pen0_h[12][0];
-            let c3353: T = self.pen0_h[12][1];
-            let c3354: T = self.pen0_h[12][2];
-            let c3355: T = self.pen0_g[12][0];
-            let c3356: T = self.pen0_g[12][1];
-            let c3357: T = T::constant(0.1) * c3342;
-            let c3358: T = c3052 + c3357;
-            let c3359: T = c3053 + c3357;
-            let c3360: T = c3054 + self.jac[12][2];
-            let c3363: T = self.jac[12][3]
-                + (c3057 + T::constant(0.9999999999999999) * c3342);
-            let c3364: T = T::constant(0.1) * c3343;
-            let c3365: T = c3059 + c3364;
-            let c3366: T = c3060 + c3364;
-            let c3367: T = c3061 + self.jac[12][4];
-            let c3370: T = self.jac[12][5]
-                + (c3064 + T::constant(0.9999999999999999) * c3343);
-            let c3392: T = self.obs[12][0] - reference.track[12][0];
-            let c3396: T = T::constant(10.0) * c3358;
-            let c3409: T = T::constant(10.0) * c3359;
-            let c3420: T = T::constant(10.0) * c3360;
-            let c3433: T = T::constant(10.0) * c3363;
-            let c3448: T = self.obs[12][1] - reference.track[12][1];
-            let c3452: T = T::constant(10.0) * c3365;
-            let c3465: T = T::constant(10.0) * c3366;
-            let c3476: T = T::constant(10.0) * c3367;
-            let c3489: T = T::constant(10.0) * c3370;
-            let c3506: T = c50 * c3352 + c52 * c3353;
-            let c3509: T = c3352 * c3358 + c3353 * c3365;
-            let c3512: T = c132 * c3352 + c134 * c3353;
-            let c3515: T = c3352 * c3359 + c3353 * c3366;
-            let c3518: T = c3352 * c3360 + c3353 * c3367;
-            let c3524: T = c50 * c3353 + c52 * c3354;
-            let c3527: T = c3353 * c3358 + c3354 * c3365;
-            let c3530: T = c132 * c3353 + c134 * c3354;
-            let c3533: T = c3353 * c3359 + c3354 * c3366;
-            let c3536: T = c3353 * c3360 + c3354 * c3367;
-            let c3648: T = self.jac[13][0];
-            let c3649: T = self.jac[13][1];
-            let c3658: T = self.pen0_h[13][0];
-            let c3659: T = self.pen0_h[13][1];
-            let c3660: T = self.pen0_h[13][2];
-            let c3661: T = self.pen0_g[13][0];
-            let c3662: T = self.pen0_g[13][1];
-            let c3663: T = T::constant(0.1) * c3648;
-            let c3664: T = c3358 + c3663;
-            let c3665: T = c3359 + c3663;
-            let c3666: T = c3360 + self.jac[13][2];
-            let c3669: T = self.jac[13][3]
-                + (c3363 + T::constant(1.0999999999999999) * c3648);
-            let c3670: T = T::constant(0.1) * c3649;
-            let c3671: T = c3365 + c3670;
-            let c3672: T = c3366 + c3670;
-            let c3673: T = c3367 + self.jac[13][4];
-            let c3676: T = self.jac[13][5]
-                + (c3370 + T::constant(1.0999999999999999) * c3649);
-            let c3698: T = self.obs[13][0] - reference.track[13][0];
-            let c3702: T = T::constant(10.0) * c3664;
-            let c3715: T = T::constant(10.0) * c3665;
-            let c3726: T = T::constant(10.0) * c3666;
-            let c3739: T = T::constant(10.0) * c3669;
-            let c3754: T = self.obs[13][1] - reference.track[13][1];
-            let c3758: T = T::constant(10.0) * c3671;
-            let c3771: T = T::constant(10.0) * c3672;
-            let c3782: T = T::constant(10.0) * c3673;
-            let c3795: T = T::constant(10.0) * c3676;
-            let c3812: T = c50 * c3658 + c52 * c3659;
-            let c3815: T = c3658 * c3664 + c3659 * c3671;
-            let c3818: T = c132 * c3658 + c134 * c3659;
-            let c3821: T = c3658 * c3665 + c3659 * c3672;
-            let c3824: T = c3658 * c3666 + c3659 * c3673;
-            let c3830: T = c50 * c3659 + c52 * c3660;
-            let c3833: T = c3659 * c3664 + c3660 * c3671;
-            let c3836: T = c132 * c3659 + c134 * c3660;
-            let c3839: T = c3659 * c3665 + c3660 * c3672;
-            let c3842: T = c3659 * c3666 + c3660 * c3673;
-            let c3954: T = self.jac[14][0];
-            let c3955: T = self.jac[14][1];
-            let c3964: T = self.pen0_h[14][0];
-            let c3965: T = self.pen0_h[14][1];
-            let c3966: T = self.pen0_h[14][2];
-            let c3967: T = self.pen0_g[14][0];
-            let c3968: T = self.pen0_g[14][1];
-            let c3969: T = T::constant(0.1) * c3954;
-            let c3970: T = c3664 + c3969;
-            let c3971: T = c3665 + c3969;
-            let c3972: T = c3666 + self.jac[14][2];
-            let c3975: T = self.jac[14][3] + (c3669 + T::constant(1.2) * c3954);
-            let c3976: T = T::constant(0.1) * c3955;
-            let c3977: T = c3671 + c3976;
-            let c3978: T = c3672 + c3976;
-            let c3979: T = c3673 + self.jac[14][4];
-            let c3982: T = self.jac[14][5] + (c3676 + T::constant(1.2) * c3955);
-            let c4004: T = self.obs[14][0] - reference.track[14][0];
-            let c4008: T = T::constant(10.0) * c3970;
-            let c4021: T = T::constant(10.0) * c3971;
-            let c4032: T = T::constant(10.0) * c3972;
-            let c4045: T = T::constant(10.0) * c3975;
-            let c4060: T = self.obs[14][1] - reference.track[14][1];
-            let c4064: T = T::constant(10.0) * c3977;
-            let c4077: T = T::constant(10.0) * c3978;
-            let c4088: T = T::constant(10.0) * c3979;
-            let c4101: T = T::constant(10.0) * c3982;
-            let c4118: T = c50 * c3964 + c52 * c3965;
-            let c4121: T = c3964 * c3970 + c3965 * c3977;
-            let c4124: T = c132 * c3964 + c134 * c3965;
-            let c4127: T = c3964 * c3971 + c3965 * c3978;
-            let c4130: T = c3964 * c3972 + c3965 * c3979;
-            let c4136: T = c50 * c3965 + c52 * c3966;
-            let c4139: T = c3965 * c3970 + c3966 * c3977;
-            let c4142: T = c132 * c3965 + c134 * c3966;
-            let c4145: T = c3965 * c3971 + c3966 * c3978;
-            let c4148: T = c3965 * c3972 + c3966 * c3979;
-            let c4155: T = c13 + uprev[0] * T::constant(-0.1) + c0 * T::constant(0.4)
-                + c23 + c72 * c74 + c85 * c86 + c50 * c62 + c52 * c63 + c74 * c163
-                + c86 * c191 + c50 * c143 + c52 * c144 + c74 * c343 + c86 * c392
-                + c50 * c315 + c52 * c316 + c74 * c640 + c86 * c696 + c50 * c605
-                + c52 * c606 + c74 * c945 + c86 * c1001 + c50 * c909 + c52 * c910
-                + c74 * c1250 + c86 * c1306 + c50 * c1214 + c52 * c1215 + c74 * c1556
-                + c86 * c1612 + c50 * c1519 + c52 * c1520 + c74 * c1862 + c86 * c1918
-                + c50 * c1825 + c52 * c1826 + c74 * c2168 + c86 * c2224 + c50 * c2131
-                + c52 * c2132 + c74 * c2474 + c86 * c2530 + c50 * c2437 + c52 * c2438
-                + c74 * c2780 + c86 * c2836 + c50 * c2743 + c52 * c2744 + c74 * c3086
-                + c86 * c3142 + c50 * c3049 + c52 * c3050 + c74 * c3392 + c86 * c3448
-                + c50 * c3355 + c52 * c3356 + c74 * c3698 + c86 * c3754 + c50 * c3661
-                + c52 * c3662 + c74 * c4004 + c86 * c4060 + c50 * c3967 + c52 * c3968;
-            let c4159: T = c89
-                + (c77
-                    + (c89
-                        + (c77
-                            + (c89
-                                + (c77
-                                    + (c89
-                                        + (c77
-                                            + (c89
-                                                + (c77
-                                                    + (c89
-                                                        + (c77
-                                                            + (c89
-                                                                + (c77
-                                                                    + (c89
-                                                                        + (c77
-                                                                            + (c89
-                                                                                + (c77
-                                                                                    + (c89
-                                                                                        + (c77
-                                                                                            + (c89
-                                                                                                + (c77
-                                                                                                    + (c89
-                                                                                                        + (c77
-                                                                                                            + (c89
-                                                                                                                + (c77
-                                                                                                                    + (c89
-                                                                                                                        + (c77
-                                                                                                                            + (T::constant(0.4) + c77 + c89 + c50 * c100 + c52 * c106))
-                                                                                                                        + c50 * c224 + c52 * c236)) + c50 * c450 + c52 * c468))
-                                                                                                        + c50 * c754 + c52 * c772)) + c50 * c1059 + c52 * c1077))
-                                                                                        + c50 * c1364 + c52 * c1382)) + c50 * c1670 + c52 * c1688))
-                                                                        + c50 * c1976 + c52 * c1994)) + c50 * c2282 + c52 * c2300))
-                                                        + c50 * c2588 + c52 * c2606)) + c50 * c2894 + c52 * c2912))
-                                        + c50 * c3200 + c52 * c3218)) + c50 * c3506 + c52 * c3524))
-                        + c50 * c3812 + c52 * c3830)) + c50 * c4118 + c52 * c4136;
-            let c4163: T = c17 + uprev[1] * T::constant(-0.1) + c1 * T::constant(0.4)
-                + c27 + c72 * c79 + c85 * c91 + c51 * c62 + c53 * c63 + c163 * c167
-                + c191 * c195 + c143 * c146 + c144 * c148 + c343 * c347 + c392 * c396
-                + c315 * c318 + c316 * c321 + c640 * c644 + c696 * c700 + c605 * c608
-                + c606 * c614 + c945 * c949 + c1001 * c1005 + c909 * c912 + c910 * c919
-                + c1250 * c1254 + c1306 * c1310 + c1214 * c1217 + c1215 * c1224
-                + c1556 * c1560 + c1612 * c1616 + c1519 * c1522 + c1520 * c1529
-                + c1862 * c1866 + c1918 * c1922 + c1825 * c1828 + c1826 * c1835
-                + c2168 * c2172 + c2224 * c2228 + c2131 * c2134 + c2132 * c2141
-                + c2474 * c2478 + c2530 * c2534 + c2437 * c2440 + c2438 * c2447
-                + c2780 * c2784 + c2836 * c2840 + c2743 * c2746 + c2744 * c2753
-                + c3086 * c3090 + c3142 * c3146 + c3049 * c3052 + c3050 * c3059
-                + c3392 * c3396 + c3448 * c3452 + c3355 * c3358 + c3356 * c3365
-                + c3698 * c3702 + c3754 * c3758 + c3661 * c3664 + c3662 * c3671
-                + c4004 * c4008 + c4060 * c4064 + c3967 * c3970 + c3968 * c3977;
-            let c4167: T = c50 * c79 + c52 * c91 + c51 * c100 + c53 * c106 + c50 * c167
-                + c52 * c195 + c146 * c224 + c148 * c236 + c50 * c347 + c52 * c396
-                + c318 * c450 + c321 * c468 + c50 * c644 + c52 * c700 + c608 * c754
-                + c614 * c772 + c50 * c949 + c52 * c1005 + c912 * c1059 + c919 * c1077
-                + c50 * c1254 + c52 * c1310 + c1217 * c1364 + c1224 * c1382 + c50 * c1560
-                + c52 * c1616 + c1522 * c1670 + c1529 * c1688 + c50 * c1866 + c52 * c1922
-                + c1828 * c1976 + c1835 * c1994 + c50 * c2172 + c52 * c2228
-                + c2134 * c2282 + c2141 * c2300 + c50 * c2478 + c52 * c2534
-                + c2440 * c2588 + c2447 * c2606 + c50 * c2784 + c52 * c2840
-                + c2746 * c2894 + c2753 * c2912 + c50 * c3090 + c52 * c3146
-                + c3052 * c3200 + c3059 * c3218 + c50 * c3396 + c52 * c3452
-                + c3358 * c3506 + c3365 * c3524 + c50 * c3702 + c52 * c3758
-                + c3664 * c3812 + c3671 * c3830 + c50 * c4008 + c52 * c4064
-                + c3970 * c4118 + c3977 * c4136;
-            let c4171: T = T::constant(0.4) + c51 * c79 + c53 * c91
-                + c51 * (c51 * c59 + c53 * c60) + c53 * (c51 * c60 + c53 * c61)
-                + c146 * c167 + c148 * c195 + c146 * c227 + c148 * c239 + c318 * c347
-                + c321 * c396 + c318 * c453 + c321 * c471 + c608 * c644 + c614 * c700
-                + c608 * c757 + c614 * c775 + c912 * c949 + c919 * c1005 + c912 * c1062
-                + c919 * c1080 + c1217 * c1254 + c1224 * c1310 + c1217 * c1367
-                + c1224 * c1385 + c1522 * c1560 + c1529 * c1616 + c1522 * c1673
-                + c1529 * c1691 + c1828 * c1866 + c1835 * c1922 + c1828 * c1979
-                + c1835 * c1997 + c2134 * c2172 + c2141 * c2228 + c2134 * c2285
-                + c2141 * c2303 + c2440 * c2478 + c2447 * c2534 + c2440 * c2591
-                + c2447 * c2609 + c2746 * c2784 + c2753 * c2840 + c2746 * c2897
-                + c2753 * c2915 + c3052 * c3090 + c3059 * c3146 + c3052 * c3203
-                + c3059 * c3221 + c3358 * c3396 + c3365 * c3452 + c3358 * c3509
-                + c3365 * c3527 + c3664 * c3702 + c3671 * c3758 + c3664 * c3815
-                + c3671 * c3833 + c3970 * c4008 + c3977 * c4064 + c3970 * c4121
-                + c3977 * c4139;
-            let c4175: T = c13 + c0 * T::constant(-0.1) + c2 * T::constant(0.4)
-                + c4 * T::constant(-0.1) + c163 * c174 + c191 * c202 + c132 * c143
-                + c134 * c144 + c174 * c343 + c202 * c392 + c132 * c315 + c134 * c316
-                + c174 * c640 + c202 * c696 + c132 * c605 + c134 * c606 + c174 * c945
-                + c202 * c1001 + c132 * c909 + c134 * c910 + c174 * c1250 + c202 * c1306
-                + c132 * c1214 + c134 * c1215 + c174 * c1556 + c202 * c1612
-                + c132 * c1519 + c134 * c1520 + c174 * c1862 + c202 * c1918
-                + c132 * c1825 + c134 * c1826 + c174 * c2168 + c202 * c2224
-                + c132 * c2131 + c134 * c2132 + c174 * c2474 + c202 * c2530
-                + c132 * c2437 + c134 * c2438 + c174 * c2780 + c202 * c2836
-                + c132 * c2743 + c134 * c2744 + c174 * c3086 + c202 * c3142
-                + c132 * c3049 + c134 * c3050 + c174 * c3392 + c202 * c3448
-                + c132 * c3355 + c134 * c3356 + c174 * c3698 + c202 * c3754
-                + c132 * c3661 + c134 * c3662 + c174 * c4004 + c202 * c4060
-                + c132 * c3967 + c134 * c3968;
-            let c4179: T = c205
-                + (c177
-                    + (c205
-                        + (c177
-                            + (c205
-                                + (c177
-                                    + (c205
-                                        + (c177
-                                            + (c205
-                                                + (c177
-                                                    + (c205
-                                                        + (c177
-                                                            + (c205
-                                                                + (c177
-                                                                    + (c205
-                                                                        + (c177
-                                                                            + (c205
-                                                                                + (c177
-                                                                                    + (c205
-                                                                                        + (c177
-                                                                                            + (c205
-                                                                                                + (c177
-                                                                                                    + (c205
-                                                                                                        + (c177
-                                                                                                            + (c205
-                                                                                                                + (c177
-                                                                                                                    + (T::constant(-0.1) + c177 + c205 + c132 * c224
-                                                                                                                        + c134 * c236)) + c132 * c450 + c134 * c468)) + c132 * c754
-                                                                                                        + c134 * c772)) + c132 * c1059 + c134 * c1077))
-                                                                                        + c132 * c1364 + c134 * c1382)) + c132 * c1670
-                                                                                + c134 * c1688)) + c132 * c1976 + c134 * c1994))
-                                                                + c132 * c2282 + c134 * c2300)) + c132 * c2588
-                                                        + c134 * c2606)) + c132 * c2894 + c134 * c2912))
-                                        + c132 * c3200 + c134 * c3218)) + c132 * c3506
-                                + c134 * c3524)) + c132 * c3812 + c134 * c3830))
-                + c132 * c4118 + c134 * c4136;
-            let c4183: T = c146 * c174 + c148 * c202 + c132 * c227 + c134 * c239
-                + c174 * c318 + c202 * c321 + c132 * c453 + c134 * c471 + c174 * c608
-                + c202 * c614 + c132 * c757 + c134 * c775 + c174 * c912 + c202 * c919
-                + c132 * c1062 + c134 * c1080 + c174 * c1217 + c202 * c1224
-                + c132 * c1367 + c134 * c1385 + c174 * c1522 + c202 * c1529
-                + c132 * c1673 + c134 * c1691 + c174 * c1828 + c202 * c1835
-                + c132 * c1979 + c134 * c1997 + c174 * c2134 + c202 * c2141
-                + c132 * c2285 + c134 * c2303 + c174 * c2440 + c202 * c2447
-                + c132 * c2591 + c134 * c2609 + c174 * c2746 + c202 * c2753
-                + c132 * c2897 + c134 * c2915 + c174 * c3052 + c202 * c3059
-                + c132 * c3203 + c134 * c3221 + c174 * c3358 + c202 * c3365
-                + c132 * c3509 + c134 * c3527 + c174 * c3664 + c202 * c3671
-                + c132 * c3815 + c134 * c3833 + c174 * c3970 + c202 * c3977
-                + c132 * c4121 + c134 * c4139;
-            let c4187: T = c209
-                + (c180
-                    + (c209
-                        + (c180
-                            + (c209
-                                + (c180
-                                    + (c209
-                                        + (c180
-                                            + (c209
-                                                + (c180
-                                                    + (c209
-                                                        + (c180
-                                                            + (c209
-                                                                + (c180
-                                                                    + (c209
-                                                                        + (c180
-                                                                            + (c209
-                                                                                + (c180
-                                                                                    + (c209
-                                                                                        + (c180
-                                                                                            + (c209
-                                                                                                + (c180
-                                                                                                    + (c209
-                                                                                                        + (c180
-                                                                                                            + (c209
-                                                                                                                + (c180
-                                                                                                                    + (T::constant(0.4) + c180 + c209 + c132 * c230
-                                                                                                                        + c134 * c242)) + c132 * c456 + c134 * c474)) + c132 * c760
-                                                                                                        + c134 * c778)) + c132 * c1065 + c134 * c1083))
-                                                                                        + c132 * c1370 + c134 * c1388)) + c132 * c1676
-                                                                                + c134 * c1694)) + c132 * c1982 + c134 * c2000))
-                                                                + c132 * c2288 + c134 * c2306)) + c132 * c2594
-                                                        + c134 * c2612)) + c132 * c2900 + c134 * c2918))
-                                        + c132 * c3206 + c134 * c3224)) + c132 * c3512
-                                + c134 * c3530)) + c132 * c3818 + c134 * c3836))
-                + c132 * c4124 + c134 * c4142;
-            let c4191: T = c17 + c1 * T::constant(-0.1) + c3 * T::constant(0.4)
-                + c5 * T::constant(-0.1) + c163 * c182 + c191 * c211 + c133 * c143
-                + c135 * c144 + c343 * c360 + c392 * c409 + c315 * c319 + c316 * c322
-                + c640 * c657 + c696 * c713 + c605 * c609 + c606 * c615 + c945 * c962
-                + c1001 * c1018 + c909 * c913 + c910 * c920 + c1250 * c1267
-                + c1306 * c1323 + c1214 * c1218 + c1215 * c1225 + c1556 * c1573
-                + c1612 * c1629 + c1519 * c1523 + c1520 * c1530 + c1862 * c1879
-                + c1918 * c1935 + c1825 * c1829 + c1826 * c1836 + c2168 * c2185
-                + c2224 * c2241 + c2131 * c2135 + c2132 * c2142 + c2474 * c2491
-                + c2530 * c2547 + c2437 * c2441 + c2438 * c2448 + c2780 * c2797
-                + c2836 * c2853 + c2743 * c2747 + c2744 * c2754 + c3086 * c3103
-                + c3142 * c3159 + c3049 * c3053 + c3050 * c3060 + c3392 * c3409
-                + c3448 * c3465 + c3355 * c3359 + c3356 * c3366 + c3698 * c3715
-                + c3754 * c3771 + c3661 * c3665 + c3662 * c3672 + c4004 * c4021
-                + c4060 * c4077 + c3967 * c3971 + c3968 * c3978;
-            let c4195: T = c50 * c182 + c52 * c211 + c133 * c224 + c135 * c236
-                + c50 * c360 + c52 * c409 + c319 * c450 + c322 * c468 + c50 * c657
-                + c52 * c713 + c609 * c754 + c615 * c772 + c50 * c962 + c52 * c1018
-                + c913 * c1059 + c920 * c1077 + c50 * c1267 + c52 * c1323 + c1218 * c1364
-                + c1225 * c1382 + c50 * c1573 + c52 * c1629 + c1523 * c1670
-                + c1530 * c1688 + c50 * c1879 + c52 * c1935 + c1829 * c1976
-                + c1836 * c1994 + c50 * c2185 + c52 * c2241 + c2135 * c2282
-                + c2142 * c2300 + c50 * c2491 + c52 * c2547 + c2441 * c2588
-                + c2448 * c2606 + c50 * c2797 + c52 * c2853 + c2747 * c2894
-                + c2754 * c2912 + c50 * c3103 + c52 * c3159 + c3053 * c3200
-                + c3060 * c3218 + c50 * c3409 + c52 * c3465 + c3359 * c3506
-                + c3366 * c3524 + c50 * c3715 + c52 * c3771 + c3665 * c3812
-                + c3672 * c3830 + c50 * c4021 + c52 * c4077 + c3971 * c4118
-                + c3978 * c4136;
-            let c4199: T = T::constant(-0.1) + c146 * c182 + c148 * c211 + c133 * c227
-                + c135 * c239 + c318 * c360 + c321 * c409 + c319 * c453 + c322 * c471
-                + c608 * c657 + c614 * c713 + c609 * c757 + c615 * c775 + c912 * c962
-                + c919 * c1018 + c913 * c1062 + c920 * c1080 + c1217 * c1267
-                + c1224 * c1323 + c1218 * c1367 + c1225 * c1385 + c1522 * c1573
-                + c1529 * c1629 + c1523 * c1673 + c1530 * c1691 + c1828 * c1879
-                + c1835 * c1935 + c1829 * c1979 + c1836 * c1997 + c2134 * c2185
-                + c2141 * c2241 + c2135 * c2285 + c2142 * c2303 + c2440 * c2491
-                + c2447 * c2547 + c2441 * c2591 + c2448 * c2609 + c2746 * c2797
-                + c2753 * c2853 + c2747 * c2897 + c2754 * c2915 + c3052 * c3103
-                + c3059 * c3159 + c3053 * c3203 + c3060 * c3221 + c3358 * c3409
-                + c3365 * c3465 + c3359 * c3509 + c3366 * c3527 + c3664 * c3715
-                + c3671 * c3771 + c3665 * c3815 + c3672 * c3833 + c3970 * c4021
-                + c3977 * c4077 + c3971 * c4121 + c3978 * c4139;
-            let c4203: T = c132 * c182 + c134 * c211 + c133 * c230 + c135 * c242
-                + c132 * c360 + c134 * c409 + c319 * c456 + c322 * c474 + c132 * c657
-                + c134 * c713 + c609 * c760 + c615 * c778 + c132 * c962 + c134 * c1018
-                + c913 * c1065 + c920 * c1083 + c132 * c1267 + c134 * c1323
-                + c1218 * c1370 + c1225 * c1388 + c132 * c1573 + c134 * c1629
-                + c1523 * c1676 + c1530 * c1694 + c132 * c1879 + c134 * c1935
-                + c1829 * c1982 + c1836 * c2000 + c132 * c2185 + c134 * c2241
-                + c2135 * c2288 + c2142 * c2306 + c132 * c2491 + c134 * c2547
-                + c2441 * c2594 + c2448 * c2612 + c132 * c2797 + c134 * c2853
-                + c2747 * c2900 + c2754 * c2918 + c132 * c3103 + c134 * c3159
-                + c3053 * c3206 + c3060 * c3224 + c132 * c3409 + c134 * c3465
-                + c3359 * c3512 + c3366 * c3530 + c132 * c3715 + c134 * c3771
-                + c3665 * c3818 + c3672 * c3836 + c132 * c4021 + c134 * c4077
-                + c3971 * c4124 + c3978 * c4142;
-            let c4207: T = T::constant(0.4) + c133 * c182 + c135 * c211
-                + c133 * (c133 * c140 + c135 * c141) + c135 * (c133 * c141 + c135 * c142)
-                + c319 * c360 + c322 * c409 + c319 * c459 + c322 * c477 + c609 * c657
-                + c615 * c713 + c609 * c763 + c615 * c781 + c913 * c962 + c920 * c1018
-                + c913 * c1068 + c920 * c1086 + c1218 * c1267 + c1225 * c1323
-                + c1218 * c1373 + c1225 * c1391 + c1523 * c1573 + c1530 * c1629
-                + c1523 * c1679 + c1530 * c1697 + c1829 * c1879 + c1836 * c1935
-                + c1829 * c1985 + c1836 * c2003 + c2135 * c2185 + c2142 * c2241
-                + c2135 * c2291 + c2142 * c2309 + c2441 * c2491 + c2448 * c2547
-                + c2441 * c2597 + c2448 * c2615 + c2747 * c2797 + c2754 * c2853
-                + c2747 * c2903 + c2754 * c2921 + c3053 * c3103 + c3060 * c3159
-                + c3053 * c3209 + c3060 * c3227 + c3359 * c3409 + c3366 * c3465
-                + c3359 * c3515 + c3366 * c3533 + c3665 * c3715 + c3672 * c3771
-                + c3665 * c3821 + c3672 * c3839 + c3971 * c4021 + c3978 * c4077
-                + c3971 * c4127 + c3978 * c4145;
-            let c4211: T = c13 + c23 + c4 * T::constant(0.30000000000000004)
-                + c343 * c371 + c392 * c420 + c304 * c315 + c306 * c316 + c640 * c668
-                + c696 * c724 + c605 * c610 + c606 * c616 + c945 * c973 + c1001 * c1029
-                + c909 * c914 + c910 * c921 + c1250 * c1278 + c1306 * c1334
-                + c1214 * c1219 + c1215 * c1226 + c1556 * c1584 + c1612 * c1640
-                + c1519 * c1524 + c1520 * c1531 + c1862 * c1890 + c1918 * c1946
-                + c1825 * c1830 + c1826 * c1837 + c2168 * c2196 + c2224 * c2252
-                + c2131 * c2136 + c2132 * c2143 + c2474 * c2502 + c2530 * c2558
-                + c2437 * c2442 + c2438 * c2449 + c2780 * c2808 + c2836 * c2864
-                + c2743 * c2748 + c2744 * c2755 + c3086 * c3114 + c3142 * c3170
-                + c3049 * c3054 + c3050 * c3061 + c3392 * c3420 + c3448 * c3476
-                + c3355 * c3360 + c3356 * c3367 + c3698 * c3726 + c3754 * c3782
-                + c3661 * c3666 + c3662 * c3673 + c4004 * c4032 + c4060 * c4088
-                + c3967 * c3972 + c3968 * c3979;
-            let c4215: T = c50 * c371 + c52 * c420 + c304 * c450 + c306 * c468
-                + c50 * c668 + c52 * c724 + c610 * c754 + c616 * c772 + c50 * c973
-                + c52 * c1029 + c914 * c1059 + c921 * c1077 + c50 * c1278 + c52 * c1334
-                + c1219 * c1364 + c1226 * c1382 + c50 * c1584 + c52 * c1640
-                + c1524 * c1670 + c1531 * c1688 + c50 * c1890 + c52 * c1946
-                + c1830 * c1976 + c1837 * c1994 + c50 * c2196 + c52 * c2252
-                + c2136 * c2282 + c2143 * c2300 + c50 * c2502 + c52 * c2558
-                + c2442 * c2588 + c2449 * c2606 + c50 * c2808 + c52 * c2864
-                + c2748 * c2894 + c2755 * c2912 + c50 * c3114 + c52 * c3170
-                + c3054 * c3200 + c3061 * c3218 + c50 * c3420 + c52 * c3476
-                + c3360 * c3506 + c3367 * c3524 + c50 * c3726 + c52 * c3782
-                + c3666 * c3812 + c3673 * c3830 + c50 * c4032 + c52 * c4088
-                + c3972 * c4118 + c3979 * c4136;
-            let c4219: T = c318 * c371 + c321 * c420 + c304 * c453 + c306 * c471
-                + c608 * c668 + c614 * c724 + c610 * c757 + c616 * c775 + c912 * c973
-                + c919 * c1029 + c914 * c1062 + c921 * c1080 + c1217 * c1278
-                + c1224 * c1334 + c1219 * c1367 + c1226 * c1385 + c1522 * c1584
-                + c1529 * c1640 + c1524 * c1673 + c1531 * c1691 + c1828 * c1890
-                + c1835 * c1946 + c1830 * c1979 + c1837 * c1997 + c2134 * c2196
-                + c2141 * c2252 + c2136 * c2285 + c2143 * c2303 + c2440 * c2502
-                + c2447 * c2558 + c2442 * c2591 + c2449 * c2609 + c2746 * c2808
-                + c2753 * c2864 + c2748 * c2897 + c2755 * c2915 + c3052 * c3114
-                + c3059 * c3170 + c3054 * c3203 + c3061 * c3221 + c3358 * c3420
-                + c3365 * c3476 + c3360 * c3509 + c3367 * c3527 + c3664 * c3726
-                + c3671 * c3782 + c3666 * c3815 + c3673 * c3833 + c3970 * c4032
-                + c3977 * c4088 + c3972 * c4121 + c3979 * c4139;
-            let c4223: T = T::constant(-0.1) + c132 * c371 + c134 * c420 + c304 * c456
-                + c306 * c474 + c132 * c668 + c134 * c724 + c610 * c760 + c616 * c778
-                + c132 * c973 + c134 * c1029 + c914 * c1065 + c921 * c1083 + c132 * c1278
-                + c134 * c1334 + c1219 * c1370 + c1226 * c1388 + c132 * c1584
-                + c134 * c1640 + c1524 * c1676 + c1531 * c1694 + c132 * c1890
-                + c134 * c1946 + c1830 * c1982 + c1837 * c2000 + c132 * c2196
-                + c134 * c2252 + c2136 * c2288 + c2143 * c2306 + c132 * c2502
-                + c134 * c2558 + c2442 * c2594 + c2449 * c2612 + c132 * c2808
-                + c134 * c2864 + c2748 * c2900 + c2755 * c2918 + c132 * c3114
-                + c134 * c3170 + c3054 * c3206 + c3061 * c3224 + c132 * c3420
-                + c134 * c3476 + c3360 * c3512 + c3367 * c3530 + c132 * c3726
-                + c134 * c3782 + c3666 * c3818 + c3673 * c3836 + c132 * c4032
-                + c134 * c4088 + c3972 * c4124 + c3979 * c4142;
-            let c4227: T = c319 * c371 + c322 * c420 + c304 * c459 + c306 * c477
-                + c609 * c668 + c615 * c724 + c610 * c763 + c616 * c781 + c913 * c973
-                + c920 * c1029 + c914 * c1068 + c921 * c1086 + c1218 * c1278
-                + c1225 * c1334 + c1219 * c1373 + c1226 * c1391 + c1523 * c1584
-                + c1530 * c1640 + c1524 * c1679 + c1531 * c1697 + c1829 * c1890
-                + c1836 * c1946 + c1830 * c1985 + c1837 * c2003 + c2135 * c2196
-                + c2142 * c2252 + c2136 * c2291 + c2143 * c2309 + c2441 * c2502
-                + c2448 * c2558 + c2442 * c2597 + c2449 * c2615 + c2747 * c2808
-                + c2754 * c2864 + c2748 * c2903 + c2755 * c2921 + c3053 * c3114
-                + c3060 * c3170 + c3054 * c3209 + c3061 * c3227 + c3359 * c3420
-                + c3366 * c3476 + c3360 * c3515 + c3367 * c3533 + c3665 * c3726
-                + c3672 * c3782 + c3666 * c3821 + c3673 * c3839 + c3971 * c4032
-                + c3978 * c4088 + c3972 * c4127 + c3979 * c4145;
-            let c4231: T = T::constant(0.30000000000000004) + c304 * c371 + c306 * c420
-                + c304 * c462 + c306 * c480 + c610 * c668 + c616 * c724 + c610 * c766
-                + c616 * c784 + c914 * c973 + c921 * c1029 + c914 * c1071 + c921 * c1089
-                + c1219 * c1278 + c1226 * c1334 + c1219 * c1376 + c1226 * c1394
-                + c1524 * c1584 + c1531 * c1640 + c1524 * c1682 + c1531 * c1700
-                + c1830 * c1890 + c1837 * c1946 + c1830 * c1988 + c1837 * c2006
-                + c2136 * c2196 + c2143 * c2252 + c2136 * c2294 + c2143 * c2312
-                + c2442 * c2502 + c2449 * c2558 + c2442 * c2600 + c2449 * c2618
-                + c2748 * c2808 + c2755 * c2864 + c2748 * c2906 + c2755 * c2924
-                + c3054 * c3114 + c3061 * c3170 + c3054 * c3212 + c3061 * c3230
-                + c3360 * c3420 + c3367 * c3476 + c3360 * c3518 + c3367 * c3536
-                + c3666 * c3726 + c3673 * c3782 + c3666 * c3824 + c3673 * c3842
-                + c3972 * c4032 + c3979 * c4088 + c3972 * c4130 + c3979 * c4148;
-            let c4235: T = c17 + c27 + c5 * T::constant(0.30000000000000004)
-                + c343 * c381 + c392 * c433 + c305 * c315 + c307 * c316 + c640 * c681
-                + c696 * c737 + c605 * c612 + c606 * c618 + c945 * c986 + c1001 * c1042
-                + c909 * c917 + c910 * c924 + c1250 * c1291 + c1306 * c1347
-                + c1214 * c1222 + c1215 * c1229 + c1556 * c1597 + c1612 * c1653
-                + c1519 * c1527 + c1520 * c1534 + c1862 * c1903 + c1918 * c1959
-                + c1825 * c1833 + c1826 * c1840 + c2168 * c2209 + c2224 * c2265
-                + c2131 * c2139 + c2132 * c2146 + c2474 * c2515 + c2530 * c2571
-                + c2437 * c2445 + c2438 * c2452 + c2780 * c2821 + c2836 * c2877
-                + c2743 * c2751 + c2744 * c2758 + c3086 * c3127 + c3142 * c3183
-                + c3049 * c3057 + c3050 * c3064 + c3392 * c3433 + c3448 * c3489
-                + c3355 * c3363 + c3356 * c3370 + c3698 * c3739 + c3754 * c3795
-                + c3661 * c3669 + c3662 * c3676 + c4004 * c4045 + c4060 * c4101
-                + c3967 * c3975 + c3968 * c3982;
-            let c4239: T = c50 * c381 + c52 * c433 + c305 * c450 + c307 * c468
-                + c50 * c681 + c52 * c737 + c612 * c754 + c618 * c772 + c50 * c986
-                + c52 * c1042 + c917 * c1059 + c924 * c1077 + c50 * c1291 + c52 * c1347
-                + c1222 * c1364 + c1229 * c1382 + c50 * c1597 + c52 * c1653
-                + c1527 * c1670 + c1534 * c1688 + c50 * c1903 + c52 * c1959
-                + c1833 * c1976 + c1840 * c1994 + c50 * c2209 + c52 * c2265
-                + c2139 * c2282 + c2146 * c2300 + c50 * c2515 + c52 * c2571
-                + c2445 * c2588 + c2452 * c2606 + c50 * c2821 + c52 * c2877
-                + c2751 * c2894 + c2758 * c2912 + c50 * c3127 + c52 * c3183
-                + c3057 * c3200 + c3064 * c3218 + c50 * c3433 + c52 * c3489
-                + c3363 * c3506 + c3370 * c3524 + c50 * c3739 + c52 * c3795
-                + c3669 * c3812 + c3676 * c3830 + c50 * c4045 + c52 * c4101
-                + c3975 * c4118 + c3982 * c4136;
-            let c4243: T = c318 * c381 + c321 * c433 + c305 * c453 + c307 * c471
-                + c608 * c681 + c614 * c737 + c612 * c757 + c618 * c775 + c912 * c986
-                + c919 * c1042 + c917 * c1062 + c924 * c1080 + c1217 * c1291
-                + c1224 * c1347 + c1222 * c1367 + c1229 * c1385 + c1522 * c1597
-                + c1529 * c1653 + c1527 * c1673 + c1534 * c1691 + c1828 * c1903
-                + c1835 * c1959 + c1833 * c1979 + c1840 * c1997 + c2134 * c2209
-                + c2141 * c2265 + c2139 * c2285 + c2146 * c2303 + c2440 * c2515
-                + c2447 * c2571 + c2445 * c2591 + c2452 * c2609 + c2746 * c2821
-                + c2753 * c2877 + c2751 * c2897 + c2758 * c2915 + c3052 * c3127
-                + c3059 * c3183 + c3057 * c3203 + c3064 * c3221 + c3358 * c3433
-                + c3365 * c3489 + c3363 * c3509 + c3370 * c3527 + c3664 * c3739
-                + c3671 * c3795 + c3669 * c3815 + c3676 * c3833 + c3970 * c4045
-                + c3977 * c4101 + c3975 * c4121 + c3982 * c4139;
-            let c4247: T = c132 * c381 + c134 * c433 + c305 * c456 + c307 * c474
-                + c132 * c681 + c134 * c737 + c612 * c760 + c618 * c778 + c132 * c986
-                + c134 * c1042 + c917 * c1065 + c924 * c1083 + c132 * c1291
-                + c134 * c1347 + c1222 * c1370 + c1229 * c1388 + c132 * c1597
-                + c134 * c1653 + c1527 * c1676 + c1534 * c1694 + c132 * c1903
-                + c134 * c1959 + c1833 * c1982 + c1840 * c2000 + c132 * c2209
-                + c134 * c2265 + c2139 * c2288 + c2146 * c2306 + c132 * c2515
-                + c134 * c2571 + c2445 * c2594 + c2452 * c2612 + c132 * c2821
-                + c134 * c2877 + c2751 * c2900 + c2758 * c2918 + c132 * c3127
-                + c134 * c3183 + c3057 * c3206 + c3064 * c3224 + c132 * c3433
-                + c134 * c3489 + c3363 * c3512 + c3370 * c3530 + c132 * c3739
-                + c134 * c3795 + c3669 * c3818 + c3676 * c3836 + c132 * c4045
-                + c134 * c4101 + c3975 * c4124 + c3982 * c4142;
-            let c4251: T = T::constant(-0.1) + c319 * c381 + c322 * c433 + c305 * c459
-                + c307 * c477 + c609 * c681 + c615 * c737 + c612 * c763 + c618 * c781
-                + c913 * c986 + c920 * c1042 + c917 * c1068 + c924 * c1086
-                + c1218 * c1291 + c1225 * c1347 + c1222 * c1373 + c1229 * c1391
-                + c1523 * c1597 + c1530 * c1653 + c1527 * c1679 + c1534 * c1697
-                + c1829 * c1903 + c1836 * c1959 + c1833 * c1985 + c1840 * c2003
-                + c2135 * c2209 + c2142 * c2265 + c2139 * c2291 + c2146 * c2309
-                + c2441 * c2515 + c2448 * c2571 + c2445 * c2597 + c2452 * c2615
-                + c2747 * c2821 + c2754 * c2877 + c2751 * c2903 + c2758 * c2921
-                + c3053 * c3127 + c3060 * c3183 + c3057 * c3209 + c3064 * c3227
-                + c3359 * c3433 + c3366 * c3489 + c3363 * c3515 + c3370 * c3533
-                + c3665 * c3739 + c3672 * c3795 + c3669 * c3821 + c3676 * c3839
-                + c3971 * c4045 + c3978 * c4101 + c3975 * c4127 + c3982 * c4145;
-            let c4255: T = c304 * c381 + c306 * c433 + c305 * c462 + c307 * c480
-                + c610 * c681 + c616 * c737 + c612 * c766 + c618 * c784 + c914 * c986
-                + c921 * c1042 + c917 * c1071 + c924 * c1089 + c1219 * c1291
-                + c1226 * c1347 + c1222 * c1376 + c1229 * c1394 + c1524 * c1597
-                + c1531 * c1653 + c1527 * c1682 + c1534 * c1700 + c1830 * c1903
-                + c1837 * c1959 + c1833 * c1988 + c1840 * c2006 + c2136 * c2209
-                + c2143 * c2265 + c2139 * c2294 + c2146 * c2312 + c2442 * c2515
-                + c2449 * c2571 + c2445 * c2600 + c2452 * c2618 + c2748 * c2821
-                + c2755 * c2877 + c2751 * c2906 + c2758 * c2924 + c3054 * c3127
-                + c3061 * c3183 + c3057 * c3212 + c3064 * c3230 + c3360 * c3433
-                + c3367 * c3489 + c3363 * c3518 + c3370 * c3536 + c3666 * c3739
-                + c3673 * c3795 + c3669 * c3824 + c3676 * c3842 + c3972 * c4045
-                + c3979 * c4101 + c3975 * c4130 + c3982 * c4148;
-            let c4259: T = T::constant(0.30000000000000004) + c305 * c381 + c307 * c433
-                + c305 * (c305 * c312 + c307 * c313) + c307 * (c305 * c313 + c307 * c314)
-                + c612 * c681 + c618 * c737 + c612 * (c602 * c612 + c603 * c618)
-                + c618 * (c603 * c612 + c604 * c618) + c917 * c986 + c924 * c1042
-                + c917 * (c906 * c917 + c907 * c924) + c924 * (c907 * c917 + c908 * c924)
-                + c1222 * c1291 + c1229 * c1347 + c1222 * (c1211 * c1222 + c1212 * c1229)
-                + c1229 * (c1212 * c1222 + c1213 * c1229) + c1527 * c1597 + c1534 * c1653
-                + c1527 * (c1516 * c1527 + c1517 * c1534)
-                + c1534 * (c1517 * c1527 + c1518 * c1534) + c1833 * c1903 + c1840 * c1959
-                + c1833 * (c1822 * c1833 + c1823 * c1840)
-                + c1840 * (c1823 * c1833 + c1824 * c1840) + c2139 * c2209 + c2146 * c2265
-                + c2139 * (c2128 * c2139 + c2129 * c2146)
-                + c2146 * (c2129 * c2139 + c2130 * c2146) + c2445 * c2515 + c2452 * c2571
-                + c2445 * (c2434 * c2445 + c2435 * c2452)
-                + c2452 * (c2435 * c2445 + c2436 * c2452) + c2751 * c2821 + c2758 * c2877
-                + c2751 * (c2740 * c2751 + c2741 * c2758)
-                + c2758 * (c2741 * c2751 + c2742 * c2758) + c3057 * c3127 + c3064 * c3183
-                + c3057 * (c3046 * c3057 + c3047 * c3064)
-                + c3064 * (c3047 * c3057 + c3048 * c3064) + c3363 * c3433 + c3370 * c3489
-                + c3363 * (c3352 * c3363 + c3353 * c3370)
-                + c3370 * (c3353 * c3363 + c3354 * c3370) + c3669 * c3739 + c3676 * c3795
-                + c3669 * (c3658 * c3669 + c3659 * c3676)
-                + c3676 * (c3659 * c3669 + c3660 * c3676) + c3975 * c4045 + c3982 * c4101
-                + c3975 * (c3964 * c3975 + c3965 * c3982)
-                + c3982 * (c3965 * c3975 + c3966 * c3982);
-            qp.h[0][0] = c4159;
-            qp.h[1][0] = c4167;
-            qp.h[0][1] = c4167;
-            qp.h[1][1] = c4171;
-            qp.h[2][0] = c4179;
-            qp.h[0][2] = c4179;
-            qp.h[2][1] = c4183;
-            qp.h[1][2] = c4183;
-            qp.h[2][2] = c4187;
-            qp.h[3][0] = c4195;
-            qp.h[0][3] = c4195;
-            qp.h[3][1] = c4199;
-            qp.h[1][3] = c4199;
-            qp.h[3][2] = c4203;
-            qp.h[2][3] = c4203;
-            qp.h[3][3] = c4207;
-            qp.h[4][0] = c4215;
-            qp.h[0][4] = c4215;
-            qp.h[4][1] = c4219;
-            qp.h[1][4] = c4219;
-            qp.h[4][2] = c4223;
-            qp.h[2][4] = c4223;
-            qp.h[4][3] = c4227;
-            qp.h[3][4] = c4227;
-            qp.h[4][4] = c4231;
-            qp.h[5][0] = c4239;
-            qp.h[0][5] = c4239;
-            qp.h[5][1] = c4243;
-            qp.h[1][5] = c4243;
-            qp.h[5][2] = c4247;
-            qp.h[2][5] = c4247;
-            qp.h[5][3] = c4251;
-            qp.h[3][5] = c4251;
-            qp.h[5][4] = c4255;
-            qp.h[4][5] = c4255;
-            qp.h[5][5] = c4259;
-            qp.g[0] = c4155;
-            qp.g[1] = c4163;
-            qp.g[2] = c4175;
-            qp.g[3] = c4191;
-            qp.g[4] = c4211;
-            qp.g[5] = c4235;
-        }
-    }
-    #[inline(always)]
-    fn bounds(
-        &self,
-        qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
-        reference: &ObstacleUnicycleReference<T>,
-        params: &ObstacleUnicycleParams<T>,
-    ) {
-        let p = params.scalars();
-        let uprev = reference.previous_input.to_array();
-        let lo: [T; 2usize] = [T::constant(0.0), T::constant(-1.5)];
-        let hi: [T; 2usize] = [T::constant(1.0), T::constant(1.5)];
-        for j in 0..3usize {
-            for i in 0..2usize {
-                qp.lb[j * 2usize + i] = lo[i];
-                qp.ub[j * 2usize + i] = hi[i];
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 3usize]) -> Self {
+            Self {
+                x: values[0usize],
+                y: values[1usize],
+                theta: values[2usize],
             }
         }
     }
-    fn increment_limits(params: &ObstacleUnicycleParams<T>) -> [(T, T); 2usize] {
-        let p = params.scalars();
-        let (lo, hi): ([T; 2usize], [T; 2usize]) = (
-            [
-                -<T as ::mpc_runtime::Real>::INFINITY,
-                -<T as ::mpc_runtime::Real>::INFINITY,
-            ],
-            [<T as ::mpc_runtime::Real>::INFINITY, <T as ::mpc_runtime::Real>::INFINITY],
-        );
-        ::core::array::from_fn(|i| (lo[i], hi[i]))
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize> for ObstacleUnicycleState<S> {
+        fn to_array(&self) -> [S; 3usize] {
+            ObstacleUnicycleState::to_array(self)
+        }
+        fn from_array(values: [S; 3usize]) -> Self {
+            ObstacleUnicycleState::from_array(values)
+        }
     }
-    fn value_and_gradient(
-        &mut self,
-        moves: &[[T; 2usize]; 3usize],
-        state: &ObstacleUnicycleState<T>,
-        reference: &ObstacleUnicycleReference<T>,
-        params: &ObstacleUnicycleParams<T>,
-    ) -> Result<(T, [[T; 2usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
-        };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..15usize {
-            let (next, jac) = ObstacleUnicycle::linearize(
-                &self.xbar[k],
-                &moves[k.min(2usize)],
-                &p,
+    impl<S: Copy> ObstacleUnicycleInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 2usize] {
+            [self.v, self.w]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 2usize]) -> Self {
+            Self {
+                v: values[0usize],
+                w: values[1usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for ObstacleUnicycleInput<S> {
+        fn to_array(&self) -> [S; 2usize] {
+            ObstacleUnicycleInput::to_array(self)
+        }
+        fn from_array(values: [S; 2usize]) -> Self {
+            ObstacleUnicycleInput::from_array(values)
+        }
+    }
+    impl<S: Copy> ObstacleUnicycleObstaclesEntry<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 3usize] {
+            [self.ox, self.oy, self.radius]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 3usize]) -> Self {
+            Self {
+                ox: values[0usize],
+                oy: values[1usize],
+                radius: values[2usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize>
+    for ObstacleUnicycleObstaclesEntry<S> {
+        fn to_array(&self) -> [S; 3usize] {
+            ObstacleUnicycleObstaclesEntry::to_array(self)
+        }
+        fn from_array(values: [S; 3usize]) -> Self {
+            ObstacleUnicycleObstaclesEntry::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for ObstacleUnicycleParams<S> {
+        fn default() -> Self {
+            Self {
+                obstacles: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy> ObstacleUnicycleParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 0usize] {
+            []
+        }
+    }
+    impl<S: Copy + Default> ObstacleUnicycleParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 0usize]) -> Self {
+            Self { ..Default::default() }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> ObstacleUnicycleParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+                && self
+                    .obstacles
+                    .as_slice()
+                    .iter()
+                    .all(|e| {
+                        e.to_array().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+                    })
+        }
+    }
+    impl<S: Copy + Default> Default for ObstacleUnicycleReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 2usize]; 15usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> ObstacleUnicycleReference<S> {
+        /// The same reference row at every stage.
+        pub fn constant(row: [S; 2usize]) -> Self {
+            Self {
+                track: [row; 15usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl ObstacleUnicycle {
+        /// Number of states.
+        pub const STATES: usize = 3usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 2usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 15usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 3usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 2usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 0usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 0usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 6usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 0usize;
+        ///Penalty 0 at a state (and an entry of its array): its value, its gradient in its arguments `(x, y)` and their Hessian (packed lower triangle).
+        #[inline]
+        pub fn penalty0<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+            e: &[S; 3usize],
+        ) -> (S, [S; 2usize], [S; 3usize]) {
+            let t98: S = x[0] - e[0];
+            let t100: S = x[1] - e[1];
+            let t106: S = ::mpc_runtime::Scalar::sqrt(
+                t98 * t98 + t100 * t100 + S::constant(0.0001),
             );
-            self.jac[k] = jac;
-            let (obs, obs_jac) = ObstacleUnicycle::observe(&next, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(5.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(5.0) * e * e;
-            finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
-                & finite(&obs_jac);
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
-            for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
-                let (value, grad) = ObstacleUnicycle::penalty0_gradient(&next, &p, &e);
-                cost += value;
-                for i in 0..2usize {
-                    g[i] += grad[i];
-                }
-            }
-            finite_model = finite_model & finite(&g);
-            self.pen0_g[k] = g;
-            self.xbar[k + 1] = next;
+            let t107: S = t106 - e[2];
+            let t110: S = ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t107 * t107);
+            let t111: S = t107 + t110;
+            let t116: S = S::constant(0.01) + t111 * t111 * S::constant(0.25);
+            let t116_inv: S = S::constant(1.0) / t116;
+            let t117: S = S::constant(0.5) * t116_inv;
+            let t255: S = S::constant(2.0) * t98;
+            let t256: S = S::constant(2.0) * t106;
+            let t256_inv: S = S::constant(1.0) / t256;
+            let t258: S = S::constant(2.0) * t107;
+            let t260: S = S::constant(2.0) * t110;
+            let t260_inv: S = S::constant(1.0) / t260;
+            let t263: S = S::constant(2.0) * t111;
+            let t269: S = S::constant(2.0) * t100;
+            let t279: S = t256_inv;
+            let t281: S = t258 * t279 * t260_inv;
+            let t282: S = t279 + t281;
+            let t284: S = S::constant(0.25) * (t263 * t282);
+            let t287: S = -(t117 * t284) * t116_inv;
+            let t331: S = t279 * (S::constant(2.0) * t279);
+            let t333: S = -t331 * t256_inv;
+            let t344: S = t284 * t287;
+            let t349: S = (-(t344
+                + t117
+                    * (S::constant(0.25)
+                        * (t282 * (S::constant(2.0) * t282)
+                            + t263
+                                * (t333
+                                    + (t331 + t258 * t333 - t281 * (S::constant(2.0) * t281))
+                                        * t260_inv)))) - t344) * t116_inv;
+            let t350: S = t255 * t287;
+            let t351: S = t269 * t287;
+            let t354: S = S::constant(2.0) * t287;
+            let t355: S = t349 * (t255 * t255) + t354;
+            let t402: S = t349 * (t255 * t269);
+            let t405: S = t354 + t349 * (t269 * t269);
+            (t117, [t350, t351], [t355, t402, t405])
         }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+        ///Penalty 0's value alone (what the objective sums).
+        #[inline]
+        pub fn penalty0_value<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+            e: &[S; 3usize],
+        ) -> S {
+            let t98: S = x[0] - e[0];
+            let t100: S = x[1] - e[1];
+            let t107: S = ::mpc_runtime::Scalar::sqrt(
+                t98 * t98 + t100 * t100 + S::constant(0.0001),
+            ) - e[2];
+            let t111: S = t107
+                + ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t107 * t107);
+            let t117: S = S::constant(0.5)
+                / (S::constant(0.01) + t111 * t111 * S::constant(0.25));
+            t117
         }
-        let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
-        let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
-        for k in (0..15usize).rev() {
-            let obs = &self.obs[k];
-            let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
-            dy[0usize] += T::constant(10.0) * (obs[0usize] - reference.track[k][0usize]);
-            dy[1usize] += T::constant(10.0) * (obs[1usize] - reference.track[k][1usize]);
-            let c: [[T; 3usize]; 2usize] = [
-                [T::constant(1.0), T::constant(0.0), T::constant(0.0)],
-                [T::constant(0.0), T::constant(1.0), T::constant(0.0)],
-            ];
-            for o in 0..2usize {
-                for i in 0..3usize {
-                    lambda[i] += dy[o] * c[o][i];
-                }
-            }
-            for (i, s) in [0usize, 1usize].iter().enumerate() {
-                lambda[*s] += self.pen0_g[k][i];
-            }
-            let b: [[T; 2usize]; 3usize] = [
-                [self.jac[k][2usize], self.jac[k][3usize]],
-                [self.jac[k][4usize], self.jac[k][5usize]],
-                [T::constant(0.0), T::constant(0.1)],
-            ];
-            let m = k.min(2usize);
-            for i in 0..2usize {
-                for r in 0..3usize {
-                    grad[m * 2usize + i] += b[r][i] * lambda[r];
-                }
-            }
-            let a: [[T; 3usize]; 3usize] = [
-                [T::constant(1.0), T::constant(0.0), self.jac[k][0usize]],
-                [T::constant(0.0), T::constant(1.0), self.jac[k][1usize]],
-                [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
-            ];
-            lambda = ::core::array::from_fn(|i| {
-                let mut s = <T as ::mpc_runtime::Real>::ZERO;
-                for r in 0..3usize {
-                    s += a[r][i] * lambda[r];
-                }
-                s
-            });
+        ///Penalty 0's value and gradient (what the objective's gradient sums), without its Hessian.
+        #[inline]
+        pub fn penalty0_gradient<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+            e: &[S; 3usize],
+        ) -> (S, [S; 2usize]) {
+            let t98: S = x[0] - e[0];
+            let t100: S = x[1] - e[1];
+            let t106: S = ::mpc_runtime::Scalar::sqrt(
+                t98 * t98 + t100 * t100 + S::constant(0.0001),
+            );
+            let t107: S = t106 - e[2];
+            let t110: S = ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t107 * t107);
+            let t111: S = t107 + t110;
+            let t116: S = S::constant(0.01) + t111 * t111 * S::constant(0.25);
+            let t116_inv: S = S::constant(1.0) / t116;
+            let t117: S = S::constant(0.5) * t116_inv;
+            let t279: S = S::constant(1.0) / (S::constant(2.0) * t106);
+            let t287: S = -(t117
+                * (S::constant(0.25)
+                    * (S::constant(2.0) * t111
+                        * (t279
+                            + S::constant(2.0) * t107 * t279
+                                / (S::constant(2.0) * t110))))) * t116_inv;
+            let t350: S = S::constant(2.0) * t98 * t287;
+            let t351: S = S::constant(2.0) * t100 * t287;
+            (t117, [t350, t351])
         }
-        for j in 0..3usize {
-            let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            grad[j * 2usize + 0usize]
-                += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
-                    + T::constant(0.1) * (moves[j][0usize] - previous);
-            if j > 0 {
-                grad[(j - 1) * 2usize + 0usize]
-                    -= T::constant(0.1) * (moves[j][0usize] - previous);
-            }
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t6: S = t3 * ::mpc_runtime::Scalar::cos(t2);
+            let t8: S = t3 * ::mpc_runtime::Scalar::sin(t2);
+            [t6, t8, t4]
         }
-        for j in 0..3usize {
-            let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            grad[j * 2usize + 1usize]
-                += T::constant(0.2) * (moves[j][1usize] - uref[1usize])
-                    + T::constant(0.1) * (moves[j][1usize] - previous);
-            if j > 0 {
-                grad[(j - 1) * 2usize + 1usize]
-                    -= T::constant(0.1) * (moves[j][1usize] - previous);
-            }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t14: S = t4 * S::constant(0.025);
+            let t15: S = t2 + t14;
+            let t17: S = t3 * ::mpc_runtime::Scalar::cos(t15);
+            let t19: S = t3 * ::mpc_runtime::Scalar::sin(t15);
+            let t29: S = t4 * S::constant(0.05);
+            let t30: S = t2 + t29;
+            let t53: S = S::constant(0.008333333333333333)
+                * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
+            let t54: S = t2 + t53;
+            let t63: S = t14 + t54;
+            let t65: S = t3 * ::mpc_runtime::Scalar::cos(t63);
+            let t67: S = t3 * ::mpc_runtime::Scalar::sin(t63);
+            let t76: S = t29 + t54;
+            let t86: S = x[0]
+                + (t3 * ::mpc_runtime::Scalar::cos(t30)
+                    + (t3 * ::mpc_runtime::Scalar::cos(t2)
+                        + (t17 + t17) * S::constant(2.0)))
+                    * S::constant(0.008333333333333333)
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::cos(t76)
+                        + (t3 * ::mpc_runtime::Scalar::cos(t54)
+                            + S::constant(2.0) * (t65 + t65)));
+            let t92: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::sin(t30)
+                        + (t3 * ::mpc_runtime::Scalar::sin(t2)
+                            + S::constant(2.0) * (t19 + t19)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::sin(t76)
+                        + (t3 * ::mpc_runtime::Scalar::sin(t54)
+                            + S::constant(2.0) * (t67 + t67)));
+            let t93: S = t53 + t54;
+            [t86, t92, t93]
         }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+        /// The declared outputs.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+        ) -> [S; 0usize] {
+            []
         }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+        ///The step and its Jacobian's 6 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> ([S; 3usize], [S; 6usize]) {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t5: S = ::mpc_runtime::Scalar::cos(t2);
+            let t7: S = ::mpc_runtime::Scalar::sin(t2);
+            let t14: S = t4 * S::constant(0.025);
+            let t15: S = t2 + t14;
+            let t16: S = ::mpc_runtime::Scalar::cos(t15);
+            let t17: S = t3 * t16;
+            let t18: S = ::mpc_runtime::Scalar::sin(t15);
+            let t19: S = t3 * t18;
+            let t29: S = t4 * S::constant(0.05);
+            let t30: S = t2 + t29;
+            let t31: S = ::mpc_runtime::Scalar::cos(t30);
+            let t33: S = ::mpc_runtime::Scalar::sin(t30);
+            let t41: S = (t3 * t31 + (t3 * t5 + (t17 + t17) * S::constant(2.0)))
+                * S::constant(0.008333333333333333);
+            let t53: S = S::constant(0.008333333333333333)
+                * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
+            let t54: S = t2 + t53;
+            let t55: S = ::mpc_runtime::Scalar::cos(t54);
+            let t57: S = ::mpc_runtime::Scalar::sin(t54);
+            let t63: S = t14 + t54;
+            let t64: S = ::mpc_runtime::Scalar::cos(t63);
+            let t65: S = t3 * t64;
+            let t66: S = ::mpc_runtime::Scalar::sin(t63);
+            let t67: S = t3 * t66;
+            let t76: S = t29 + t54;
+            let t77: S = ::mpc_runtime::Scalar::cos(t76);
+            let t79: S = ::mpc_runtime::Scalar::sin(t76);
+            let t85: S = S::constant(0.008333333333333333)
+                * (t3 * t77 + (t3 * t55 + S::constant(2.0) * (t65 + t65)));
+            let t86: S = x[0] + t41 + t85;
+            let t92: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t3 * t33 + (t3 * t7 + S::constant(2.0) * (t19 + t19)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t79 + (t3 * t57 + S::constant(2.0) * (t67 + t67)));
+            let t93: S = t53 + t54;
+            let t123: S = -t18;
+            let t124: S = t3 * t123;
+            let t127: S = -t33;
+            let t134: S = -t57;
+            let t139: S = -t66;
+            let t140: S = t3 * t139;
+            let t147: S = -t79;
+            let t154: S = S::constant(0.008333333333333333)
+                * (t3 * t127 + (t3 * -t7 + S::constant(2.0) * (t124 + t124)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t147 + (t3 * t134 + S::constant(2.0) * (t140 + t140)));
+            let t155: S = t41 + t85;
+            let t189: S = S::constant(0.008333333333333333)
+                * (t31 + (t5 + S::constant(2.0) * (t16 + t16)))
+                + S::constant(0.008333333333333333)
+                    * (t77 + (t55 + S::constant(2.0) * (t64 + t64)));
+            let t195: S = S::constant(0.008333333333333333)
+                * (t33 + (t7 + S::constant(2.0) * (t18 + t18)))
+                + S::constant(0.008333333333333333)
+                    * (t79 + (t57 + S::constant(2.0) * (t66 + t66)));
+            let t197: S = t3 * (S::constant(0.025) * t123);
+            let t198: S = t3 * (S::constant(0.025) * t16);
+            let t227: S = t3 * (t139 * S::constant(0.07500000000000001));
+            let t229: S = t3 * (t64 * S::constant(0.07500000000000001));
+            let t248: S = S::constant(0.008333333333333333)
+                * (t3 * (S::constant(0.05) * t127) + S::constant(2.0) * (t197 + t197))
+                + S::constant(0.008333333333333333)
+                    * (t3 * (t147 * S::constant(0.1))
+                        + (t3 * (S::constant(0.05) * t134)
+                            + S::constant(2.0) * (t227 + t227)));
+            let t254: S = S::constant(0.008333333333333333)
+                * (t3 * (S::constant(0.05) * t31) + S::constant(2.0) * (t198 + t198))
+                + S::constant(0.008333333333333333)
+                    * (t3 * (t77 * S::constant(0.1))
+                        + (t3 * (S::constant(0.05) * t55)
+                            + S::constant(2.0) * (t229 + t229)));
+            ([t86, t92, t93], [t154, t155, t189, t248, t195, t254])
         }
-        if !finite(&grad) {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+        ) -> ([S; 2usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            ([t0, t1], [])
         }
-        Ok((
-            cost,
-            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i])),
-        ))
-    }
-    #[inline(always)]
-    fn predict(
-        moves: &[[T; 2usize]; 3usize],
-        state: &ObstacleUnicycleState<T>,
-        reference: &ObstacleUnicycleReference<T>,
-        params: &ObstacleUnicycleParams<T>,
-    ) -> (T, [[T; 3usize]; 15usize]) {
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut x = state.to_array();
-        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
-        for k in 0..15usize {
-            x = ObstacleUnicycle::step(&x, &moves[k.min(2usize)], &p);
-            states[k] = x;
-            let obs = ObstacleUnicycle::observed(&x, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(5.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(5.0) * e * e;
-            for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
-                cost += ObstacleUnicycle::penalty0_value(&x, &p, &e);
-            }
-        }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
-        }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
-        }
-        (cost, states)
-    }
-    fn states(&self) -> [[T; 3usize]; 15usize] {
-        ::core::array::from_fn(|k| self.xbar[k + 1])
-    }
-}
-impl ObstacleUnicycle {
-    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-    pub fn new() -> Self {
-        Self::default()
-    }
-    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing), counted in the macro (a penalty over an array for
-    /// one entry).
-    pub const GENERATED_OPERATIONS: usize = 7007usize;
-    /// Arithmetic operations of one adjoint gradient with the objective (the
-    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
-    pub const GRADIENT_OPERATIONS: usize = 3453usize;
-    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
-    pub const OBJECTIVE_OPERATIONS: usize = 1281usize;
-    /// Whether the condensing code is unrolled over the stages (else a loop).
-    pub const UNROLLED: bool = true;
-}
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for ObstacleUnicycle<T> {
-    fn default() -> Self {
-        Self {
-            solver: ::mpc_runtime::__private::Solver::new(
-                ObstacleUnicycleKernels::default(),
-            ),
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+        ) -> [S; 2usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            [t0, t1]
         }
     }
-}
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
-    /// Forgets the previous solution: the next solve starts cold, from zero moves.
-    pub fn reset(&mut self) {
-        self.solver.reset();
-    }
-    /// The moves of the last successful solve.
-    pub fn moves(&self) -> [ObstacleUnicycleInput<T>; 3usize] {
-        self.solver.moves().map(ObstacleUnicycleInput::from_array)
-    }
-    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
-    pub fn start_moves(&self) -> [ObstacleUnicycleInput<T>; 3usize] {
-        self.solver.start_moves().map(ObstacleUnicycleInput::from_array)
-    }
-    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
-    pub fn set_moves(&mut self, moves: &[ObstacleUnicycleInput<T>; 3usize]) {
-        self.solver.set_start(moves.map(|m| m.to_array()));
-    }
-    /// The QP of the last linearisation (the tests compare it with the witness's); after
-    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
-    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize> {
-        self.solver.qp()
-    }
-    /// The QP a solve would build at `moves`: the model linearised and condensed along
-    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
-    /// at the iterate before its answer when it stopped on the gradient alone).
-    /// Changes the linearisation, not the moves or the warm start.
-    pub fn qp_at(
-        &mut self,
-        state: &ObstacleUnicycleState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &ObstacleUnicycleReference<T>,
-        params: &ObstacleUnicycleParams<T>,
-    ) -> Result<
-        &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
-        ::mpc_runtime::mpc::SolveError,
-    > {
-        self.solver.qp_at(moves, state, reference, params)
-    }
-    /// The objective of `moves` from `state`: the cost of the declared problem with
-    /// the model simulated, the soft bounds' slacks at their smallest (the
-    /// violations), and the penalties summed over their arrays' entries.
-    pub fn objective(
-        state: &ObstacleUnicycleState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &ObstacleUnicycleReference<T>,
-        params: &ObstacleUnicycleParams<T>,
-    ) -> T {
-        <ObstacleUnicycleKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            2usize,
-            3usize,
-            6usize,
-            0usize,
-        >>::predict(moves, state, reference, params)
-            .0
-    }
-    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
-    /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack), by the adjoint: one pass simulating `moves` with
-    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
-    /// gradient back. Overwrites the controller's linearisation (not its moves).
-    pub fn objective_gradient(
-        &mut self,
-        state: &ObstacleUnicycleState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &ObstacleUnicycleReference<T>,
-        params: &ObstacleUnicycleParams<T>,
-    ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
-        <ObstacleUnicycleKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            2usize,
-            3usize,
-            6usize,
-            0usize,
-        >>::check(state, reference, params)?;
-        let (_, grad) = <ObstacleUnicycleKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            2usize,
-            3usize,
-            6usize,
-            0usize,
-        >>::value_and_gradient(
-            &mut self.solver.kernels,
-            moves,
-            state,
-            reference,
-            params,
-        )?;
-        let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
-        flat.copy_from_slice(grad.as_flattened());
-        Ok(flat)
-    }
-    ///Solves one step: runs up to 200 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    pub fn solve(
-        &mut self,
-        state: &ObstacleUnicycleState<T>,
-        reference: &ObstacleUnicycleReference<T>,
-        params: &ObstacleUnicycleParams<T>,
-    ) -> Result<ObstacleUnicycleStep<T>, ::mpc_runtime::mpc::SolveError> {
-        self.solver
-            .solve_sqp(
-                &::mpc_runtime::__private::SqpSettings {
-                    max_iter: 200usize,
-                    tol: 0.000000001f64,
-                    warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+    impl<T> ::mpc_runtime::mpc::Model for ObstacleUnicycle<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "ObstacleUnicycle",
+            states: &["x", "y", "theta"],
+            inputs: &["v", "w"],
+            params: &[],
+            outputs: &[],
+            prediction: 15usize,
+            control: 3usize,
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::State(0usize),
+                ::mpc_runtime::mpc::Quantity::State(1usize),
+            ],
+            track: &[
+                (::mpc_runtime::mpc::Quantity::State(0usize), 5f64),
+                (::mpc_runtime::mpc::Quantity::State(1usize), 5f64),
+            ],
+            terminal: &[],
+            input_weight: &[0.1f64, 0.1f64],
+            input_rate_weight: &[0.05f64, 0.05f64],
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
+                    soft: None,
                 },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-1.5f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
+                    soft: None,
+                },
+            ],
+            penalties: &[Some(0usize)],
+            arrays: &[("obstacles", 4usize, &["ox", "oy", "radius"])],
+            mode: ::mpc_runtime::mpc::Mode::Sqp {
+                max_iter: 200usize,
+                tol: 0.000000001f64,
+            },
+            warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+        };
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&ObstacleUnicycle::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&ObstacleUnicycle::outputs(&x, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            match j {
+                0usize => {
+                    ObstacleUnicycle::penalty0(
+                            &x,
+                            &p,
+                            &::core::array::from_fn::<S, 3usize, _>(|i| entry[i]),
+                        )
+                        .0
+                }
+                _ => panic!("penalty {j} of {}", 1usize),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for ObstacleUnicycleKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+                pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+                pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 6usize, 0usize>
+    for ObstacleUnicycleKernels<T> {
+        type State = ObstacleUnicycleState<T>;
+        type Reference = ObstacleUnicycleReference<T>;
+        type Params = ObstacleUnicycleParams<T>;
+        type States = [[T; 3usize]; 15usize];
+        const LINEARIZATION_OPERATIONS: usize = ObstacleUnicycle::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = ObstacleUnicycle::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = ObstacleUnicycle::OBJECTIVE_OPERATIONS;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>) {}
+        fn check(
+            state: &ObstacleUnicycleState<T>,
+            reference: &ObstacleUnicycleReference<T>,
+            params: &ObstacleUnicycleParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 2usize]; 3usize],
+            state: &ObstacleUnicycleState<T>,
+            reference: &ObstacleUnicycleReference<T>,
+            params: &ObstacleUnicycleParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..15usize {
+                let u = moves[k.min(2usize)];
+                let (next, jac) = ObstacleUnicycle::linearize(&self.xbar[k], &u, &p);
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+                let (obs, obs_jac) = ObstacleUnicycle::observe(&next, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(5.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(5.0) * e * e;
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                let mut h = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+                let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+                for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
+                    let (value, grad, hess) = ObstacleUnicycle::penalty0(&next, &p, &e);
+                    cost += value;
+                    let hess = ::mpc_runtime::__private::clip_psd::<
+                        T,
+                        2usize,
+                        3usize,
+                    >(&hess);
+                    for i in 0..3usize {
+                        h[i] += hess[i];
+                    }
+                    for i in 0..2usize {
+                        g[i] += grad[i];
+                    }
+                }
+                finite_model = finite_model & finite(&h) & finite(&g);
+                self.pen0_h[k] = h;
+                self.pen0_g[k] = g;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &ObstacleUnicycleReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c0: T = moves[0][0];
+                let c1: T = moves[0][1];
+                let c2: T = moves[1][0];
+                let c3: T = moves[1][1];
+                let c4: T = moves[2][0];
+                let c5: T = moves[2][1];
+                let c13: T = uref[0] * T::constant(-0.2);
+                let c17: T = uref[1] * T::constant(-0.2);
+                let c23: T = c2 * T::constant(-0.1);
+                let c27: T = c3 * T::constant(-0.1);
+                let c50: T = self.jac[0][2];
+                let c51: T = self.jac[0][3];
+                let c52: T = self.jac[0][4];
+                let c53: T = self.jac[0][5];
+                let c59: T = self.pen0_h[0][0];
+                let c60: T = self.pen0_h[0][1];
+                let c61: T = self.pen0_h[0][2];
+                let c62: T = self.pen0_g[0][0];
+                let c63: T = self.pen0_g[0][1];
+                let c72: T = self.obs[0][0] - reference.track[0][0];
+                let c74: T = c50 * T::constant(10.0);
+                let c77: T = c50 * c74;
+                let c79: T = c51 * T::constant(10.0);
+                let c85: T = self.obs[0][1] - reference.track[0][1];
+                let c86: T = c52 * T::constant(10.0);
+                let c89: T = c52 * c86;
+                let c91: T = c53 * T::constant(10.0);
+                let c100: T = c50 * c59 + c52 * c60;
+                let c106: T = c50 * c60 + c52 * c61;
+                let c132: T = self.jac[1][2];
+                let c133: T = self.jac[1][3];
+                let c134: T = self.jac[1][4];
+                let c135: T = self.jac[1][5];
+                let c140: T = self.pen0_h[1][0];
+                let c141: T = self.pen0_h[1][1];
+                let c142: T = self.pen0_h[1][2];
+                let c143: T = self.pen0_g[1][0];
+                let c144: T = self.pen0_g[1][1];
+                let c146: T = c51 + T::constant(0.1) * self.jac[1][0];
+                let c148: T = c53 + T::constant(0.1) * self.jac[1][1];
+                let c163: T = self.obs[1][0] - reference.track[1][0];
+                let c167: T = T::constant(10.0) * c146;
+                let c174: T = T::constant(10.0) * c132;
+                let c177: T = c50 * c174;
+                let c180: T = c132 * c174;
+                let c182: T = T::constant(10.0) * c133;
+                let c191: T = self.obs[1][1] - reference.track[1][1];
+                let c195: T = T::constant(10.0) * c148;
+                let c202: T = T::constant(10.0) * c134;
+                let c205: T = c52 * c202;
+                let c209: T = c134 * c202;
+                let c211: T = T::constant(10.0) * c135;
+                let c224: T = c50 * c140 + c52 * c141;
+                let c227: T = c140 * c146 + c141 * c148;
+                let c230: T = c132 * c140 + c134 * c141;
+                let c236: T = c50 * c141 + c52 * c142;
+                let c239: T = c141 * c146 + c142 * c148;
+                let c242: T = c132 * c141 + c134 * c142;
+                let c304: T = self.jac[2][2];
+                let c305: T = self.jac[2][3];
+                let c306: T = self.jac[2][4];
+                let c307: T = self.jac[2][5];
+                let c312: T = self.pen0_h[2][0];
+                let c313: T = self.pen0_h[2][1];
+                let c314: T = self.pen0_h[2][2];
+                let c315: T = self.pen0_g[2][0];
+                let c316: T = self.pen0_g[2][1];
+                let c317: T = T::constant(0.1) * self.jac[2][0];
+                let c318: T = c146 + c317;
+                let c319: T = c133 + c317;
+                let c320: T = T::constant(0.1) * self.jac[2][1];
+                let c321: T = c148 + c320;
+                let c322: T = c135 + c320;
+                let c343: T = self.obs[2][0] - reference.track[2][0];
+                let c347: T = T::constant(10.0) * c318;
+                let c360: T = T::constant(10.0) * c319;
+                let c371: T = T::constant(10.0) * c304;
+                let c381: T = T::constant(10.0) * c305;
+                let c392: T = self.obs[2][1] - reference.track[2][1];
+                let c396: T = T::constant(10.0) * c321;
+                let c409: T = T::constant(10.0) * c322;
+                let c420: T = T::constant(10.0) * c306;
+                let c433: T = T::constant(10.0) * c307;
+                let c450: T = c50 * c312 + c52 * c313;
+                let c453: T = c312 * c318 + c313 * c321;
+                let c456: T = c132 * c312 + c134 * c313;
+                let c459: T = c312 * c319 + c313 * c322;
+                let c462: T = c304 * c312 + c306 * c313;
+                let c468: T = c50 * c313 + c52 * c314;
+                let c471: T = c313 * c318 + c314 * c321;
+                let c474: T = c132 * c313 + c134 * c314;
+                let c477: T = c313 * c319 + c314 * c322;
+                let c480: T = c304 * c313 + c306 * c314;
+                let c602: T = self.pen0_h[3][0];
+                let c603: T = self.pen0_h[3][1];
+                let c604: T = self.pen0_h[3][2];
+                let c605: T = self.pen0_g[3][0];
+                let c606: T = self.pen0_g[3][1];
+                let c607: T = T::constant(0.1) * self.jac[3][0];
+                let c608: T = c318 + c607;
+                let c609: T = c319 + c607;
+                let c610: T = c304 + self.jac[3][2];
+                let c612: T = self.jac[3][3] + (c305 + c607);
+                let c613: T = T::constant(0.1) * self.jac[3][1];
+                let c614: T = c321 + c613;
+                let c615: T = c322 + c613;
+                let c616: T = c306 + self.jac[3][4];
+                let c618: T = self.jac[3][5] + (c307 + c613);
+                let c640: T = self.obs[3][0] - reference.track[3][0];
+                let c644: T = T::constant(10.0) * c608;
+                let c657: T = T::constant(10.0) * c609;
+                let c668: T = T::constant(10.0) * c610;
+                let c681: T = T::constant(10.0) * c612;
+                let c696: T = self.obs[3][1] - reference.track[3][1];
+                let c700: T = T::constant(10.0) * c614;
+                let c713: T = T::constant(10.0) * c615;
+                let c724: T = T::constant(10.0) * c616;
+                let c737: T = T::constant(10.0) * c618;
+                let c754: T = c50 * c602 + c52 * c603;
+                let c757: T = c602 * c608 + c603 * c614;
+                let c760: T = c132 * c602 + c134 * c603;
+                let c763: T = c602 * c609 + c603 * c615;
+                let c766: T = c602 * c610 + c603 * c616;
+                let c772: T = c50 * c603 + c52 * c604;
+                let c775: T = c603 * c608 + c604 * c614;
+                let c778: T = c132 * c603 + c134 * c604;
+                let c781: T = c603 * c609 + c604 * c615;
+                let c784: T = c603 * c610 + c604 * c616;
+                let c896: T = self.jac[4][0];
+                let c897: T = self.jac[4][1];
+                let c906: T = self.pen0_h[4][0];
+                let c907: T = self.pen0_h[4][1];
+                let c908: T = self.pen0_h[4][2];
+                let c909: T = self.pen0_g[4][0];
+                let c910: T = self.pen0_g[4][1];
+                let c911: T = T::constant(0.1) * c896;
+                let c912: T = c608 + c911;
+                let c913: T = c609 + c911;
+                let c914: T = c610 + self.jac[4][2];
+                let c917: T = self.jac[4][3] + (c612 + T::constant(0.2) * c896);
+                let c918: T = T::constant(0.1) * c897;
+                let c919: T = c614 + c918;
+                let c920: T = c615 + c918;
+                let c921: T = c616 + self.jac[4][4];
+                let c924: T = self.jac[4][5] + (c618 + T::constant(0.2) * c897);
+                let c945: T = self.obs[4][0] - reference.track[4][0];
+                let c949: T = T::constant(10.0) * c912;
+                let c962: T = T::constant(10.0) * c913;
+                let c973: T = T::constant(10.0) * c914;
+                let c986: T = T::constant(10.0) * c917;
+                let c1001: T = self.obs[4][1] - reference.track[4][1];
+                let c1005: T = T::constant(10.0) * c919;
+                let c1018: T = T::constant(10.0) * c920;
+                let c1029: T = T::constant(10.0) * c921;
+                let c1042: T = T::constant(10.0) * c924;
+                let c1059: T = c50 * c906 + c52 * c907;
+                let c1062: T = c906 * c912 + c907 * c919;
+                let c1065: T = c132 * c906 + c134 * c907;
+                let c1068: T = c906 * c913 + c907 * c920;
+                let c1071: T = c906 * c914 + c907 * c921;
+                let c1077: T = c50 * c907 + c52 * c908;
+                let c1080: T = c907 * c912 + c908 * c919;
+                let c1083: T = c132 * c907 + c134 * c908;
+                let c1086: T = c907 * c913 + c908 * c920;
+                let c1089: T = c907 * c914 + c908 * c921;
+                let c1201: T = self.jac[5][0];
+                let c1202: T = self.jac[5][1];
+                let c1211: T = self.pen0_h[5][0];
+                let c1212: T = self.pen0_h[5][1];
+                let c1213: T = self.pen0_h[5][2];
+                let c1214: T = self.pen0_g[5][0];
+                let c1215: T = self.pen0_g[5][1];
+                let c1216: T = T::constant(0.1) * c1201;
+                let c1217: T = c912 + c1216;
+                let c1218: T = c913 + c1216;
+                let c1219: T = c914 + self.jac[5][2];
+                let c1222: T = self.jac[5][3]
+                    + (c917 + T::constant(0.30000000000000004) * c1201);
+                let c1223: T = T::constant(0.1) * c1202;
+                let c1224: T = c919 + c1223;
+                let c1225: T = c920 + c1223;
+                let c1226: T = c921 + self.jac[5][4];
+                let c1229: T = self.jac[5][5]
+                    + (c924 + T::constant(0.30000000000000004) * c1202);
+                let c1250: T = self.obs[5][0] - reference.track[5][0];
+                let c1254: T = T::constant(10.0) * c1217;
+                let c1267: T = T::constant(10.0) * c1218;
+                let c1278: T = T::constant(10.0) * c1219;
+                let c1291: T = T::constant(10.0) * c1222;
+                let c1306: T = self.obs[5][1] - reference.track[5][1];
+                let c1310: T = T::constant(10.0) * c1224;
+                let c1323: T = T::constant(10.0) * c1225;
+                let c1334: T = T::constant(10.0) * c1226;
+                let c1347: T = T::constant(10.0) * c1229;
+                let c1364: T = c50 * c1211 + c52 * c1212;
+                let c1367: T = c1211 * c1217 + c1212 * c1224;
+                let c1370: T = c132 * c1211 + c134 * c1212;
+                let c1373: T = c1211 * c1218 + c1212 * c1225;
+                let c1376: T = c1211 * c1219 + c1212 * c1226;
+                let c1382: T = c50 * c1212 + c52 * c1213;
+                let c1385: T = c1212 * c1217 + c1213 * c1224;
+                let c1388: T = c132 * c1212 + c134 * c1213;
+                let c1391: T = c1212 * c1218 + c1213 * c1225;
+                let c1394: T = c1212 * c1219 + c1213 * c1226;
+                let c1506: T = self.jac[6][0];
+                let c1507: T = self.jac[6][1];
+                let c1516: T = self.pen0_h[6][0];
+                let c1517: T = self.pen0_h[6][1];
+                let c1518: T = self.pen0_h[6][2];
+                let c1519: T = self.pen0_g[6][0];
+                let c1520: T = self.pen0_g[6][1];
+                let c1521: T = T::constant(0.1) * c1506;
+                let c1522: T = c1217 + c1521;
+                let c1523: T = c1218 + c1521;
+                let c1524: T = c1219 + self.jac[6][2];
+                let c1527: T = self.jac[6][3] + (c1222 + T::constant(0.4) * c1506);
+                let c1528: T = T::constant(0.1) * c1507;
+                let c1529: T = c1224 + c1528;
+                let c1530: T = c1225 + c1528;
+                let c1531: T = c1226 + self.jac[6][4];
+                let c1534: T = self.jac[6][5] + (c1229 + T::constant(0.4) * c1507);
+                let c1556: T = self.obs[6][0] - reference.track[6][0];
+                let c1560: T = T::constant(10.0) * c1522;
+                let c1573: T = T::constant(10.0) * c1523;
+                let c1584: T = T::constant(10.0) * c1524;
+                let c1597: T = T::constant(10.0) * c1527;
+                let c1612: T = self.obs[6][1] - reference.track[6][1];
+                let c1616: T = T::constant(10.0) * c1529;
+                let c1629: T = T::constant(10.0) * c1530;
+                let c1640: T = T::constant(10.0) * c1531;
+                let c1653: T = T::constant(10.0) * c1534;
+                let c1670: T = c50 * c1516 + c52 * c1517;
+                let c1673: T = c1516 * c1522 + c1517 * c1529;
+                let c1676: T = c132 * c1516 + c134 * c1517;
+                let c1679: T = c1516 * c1523 + c1517 * c1530;
+                let c1682: T = c1516 * c1524 + c1517 * c1531;
+                let c1688: T = c50 * c1517 + c52 * c1518;
+                let c1691: T = c1517 * c1522 + c1518 * c1529;
+                let c1694: T = c132 * c1517 + c134 * c1518;
+                let c1697: T = c1517 * c1523 + c1518 * c1530;
+                let c1700: T = c1517 * c1524 + c1518 * c1531;
+                let c1812: T = self.jac[7][0];
+                let c1813: T = self.jac[7][1];
+                let c1822: T = self.pen0_h[7][0];
+                let c1823: T = self.pen0_h[7][1];
+                let c1824: T = self.pen0_h[7][2];
+                let c1825: T = self.pen0_g[7][0];
+                let c1826: T = self.pen0_g[7][1];
+                let c1827: T = T::constant(0.1) * c1812;
+                let c1828: T = c1522 + c1827;
+                let c1829: T = c1523 + c1827;
+                let c1830: T = c1524 + self.jac[7][2];
+                let c1833: T = self.jac[7][3] + (c1527 + T::constant(0.5) * c1812);
+                let c1834: T = T::constant(0.1) * c1813;
+                let c1835: T = c1529 + c1834;
+                let c1836: T = c1530 + c1834;
+                let c1837: T = c1531 + self.jac[7][4];
+                let c1840: T = self.jac[7][5] + (c1534 + T::constant(0.5) * c1813);
+                let c1862: T = self.obs[7][0] - reference.track[7][0];
+                let c1866: T = T::constant(10.0) * c1828;
+                let c1879: T = T::constant(10.0) * c1829;
+                let c1890: T = T::constant(10.0) * c1830;
+                let c1903: T = T::constant(10.0) * c1833;
+                let c1918: T = self.obs[7][1] - reference.track[7][1];
+                let c1922: T = T::constant(10.0) * c1835;
+                let c1935: T = T::constant(10.0) * c1836;
+                let c1946: T = T::constant(10.0) * c1837;
+                let c1959: T = T::constant(10.0) * c1840;
+                let c1976: T = c50 * c1822 + c52 * c1823;
+                let c1979: T = c1822 * c1828 + c1823 * c1835;
+                let c1982: T = c132 * c1822 + c134 * c1823;
+                let c1985: T = c1822 * c1829 + c1823 * c1836;
+                let c1988: T = c1822 * c1830 + c1823 * c1837;
+                let c1994: T = c50 * c1823 + c52 * c1824;
+                let c1997: T = c1823 * c1828 + c1824 * c1835;
+                let c2000: T = c132 * c1823 + c134 * c1824;
+                let c2003: T = c1823 * c1829 + c1824 * c1836;
+                let c2006: T = c1823 * c1830 + c1824 * c1837;
+                let c2118: T = self.jac[8][0];
+                let c2119: T = self.jac[8][1];
+                let c2128: T = self.pen0_h[8][0];
+                let c2129: T = self.pen0_h[8][1];
+                let c2130: T = self.pen0_h[8][2];
+                let c2131: T = self.pen0_g[8][0];
+                let c2132: T = self.pen0_g[8][1];
+                let c2133: T = T::constant(0.1) * c2118;
+                let c2134: T = c1828 + c2133;
+                let c2135: T = c1829 + c2133;
+                let c2136: T = c1830 + self.jac[8][2];
+                let c2139: T = self.jac[8][3] + (c1833 + T::constant(0.6) * c2118);
+                let c2140: T = T::constant(0.1) * c2119;
+                let c2141: T = c1835 + c2140;
+                let c2142: T = c1836 + c2140;
+                let c2143: T = c1837 + self.jac[8][4];
+                let c2146: T = self.jac[8][5] + (c1840 + T::constant(0.6) * c2119);
+                let c2168: T = self.obs[8][0] - reference.track[8][0];
+                let c2172: T = T::constant(10.0) * c2134;
+                let c2185: T = T::constant(10.0) * c2135;
+                let c2196: T = T::constant(10.0) * c2136;
+                let c2209: T = T::constant(10.0) * c2139;
+                let c2224: T = self.obs[8][1] - reference.track[8][1];
+                let c2228: T = T::constant(10.0) * c2141;
+                let c2241: T = T::constant(10.0) * c2142;
+                let c2252: T = T::constant(10.0) * c2143;
+                let c2265: T = T::constant(10.0) * c2146;
+                let c2282: T = c50 * c2128 + c52 * c2129;
+                let c2285: T = c2128 * c2134 + c2129 * c2141;
+                let c2288: T = c132 * c2128 + c134 * c2129;
+                let c2291: T = c2128 * c2135 + c2129 * c2142;
+                let c2294: T = c2128 * c2136 + c2129 * c2143;
+                let c2300: T = c50 * c2129 + c52 * c2130;
+                let c2303: T = c2129 * c2134 + c2130 * c2141;
+                let c2306: T = c132 * c2129 + c134 * c2130;
+                let c2309: T = c2129 * c2135 + c2130 * c2142;
+                let c2312: T = c2129 * c2136 + c2130 * c2143;
+                let c2424: T = self.jac[9][0];
+                let c2425: T = self.jac[9][1];
+                let c2434: T = self.pen0_h[9][0];
+                let c2435: T = self.pen0_h[9][1];
+                let c2436: T = self.pen0_h[9][2];
+                let c2437: T = self.pen0_g[9][0];
+                let c2438: T = self.pen0_g[9][1];
+                let c2439: T = T::constant(0.1) * c2424;
+                let c2440: T = c2134 + c2439;
+                let c2441: T = c2135 + c2439;
+                let c2442: T = c2136 + self.jac[9][2];
+                let c2445: T = self.jac[9][3] + (c2139 + T::constant(0.7) * c2424);
+                let c2446: T = T::constant(0.1) * c2425;
+                let c2447: T = c2141 + c2446;
+                let c2448: T = c2142 + c2446;
+                let c2449: T = c2143 + self.jac[9][4];
+                let c2452: T = self.jac[9][5] + (c2146 + T::constant(0.7) * c2425);
+                let c2474: T = self.obs[9][0] - reference.track[9][0];
+                let c2478: T = T::constant(10.0) * c2440;
+                let c2491: T = T::constant(10.0) * c2441;
+                let c2502: T = T::constant(10.0) * c2442;
+                let c2515: T = T::constant(10.0) * c2445;
+                let c2530: T = self.obs[9][1] - reference.track[9][1];
+                let c2534: T = T::constant(10.0) * c2447;
+                let c2547: T = T::constant(10.0) * c2448;
+                let c2558: T = T::constant(10.0) * c2449;
+                let c2571: T = T::constant(10.0) * c2452;
+                let c2588: T = c50 * c2434 + c52 * c2435;
+                let c2591: T = c2434 * c2440 + c2435 * c2447;
+                let c2594: T = c132 * c2434 + c134 * c2435;
+                let c2597: T = c2434 * c2441 + c2435 * c2448;
+                let c2600: T = c2434 * c2442 + c2435 * c2449;
+                let c2606: T = c50 * c2435 + c52 * c2436;
+                let c2609: T = c2435 * c2440 + c2436 * c2447;
+                let c2612: T = c132 * c2435 + c134 * c2436;
+                let c2615: T = c2435 * c2441 + c2436 * c2448;
+                let c2618: T = c2435 * c2442 + c2436 * c2449;
+                let c2730: T = self.jac[10][0];
+                let c2731: T = self.jac[10][1];
+                let c2740: T = self.pen0_h[10][0];
+                let c2741: T = self.pen0_h[10][1];
+                let c2742: T = self.pen0_h[10][2];
+                let c2743: T = self.pen0_g[10][0];
+                let c2744: T = self.pen0_g[10][1];
+                let c2745: T = T::constant(0.1) * c2730;
+                let c2746: T = c2440 + c2745;
+                let c2747: T = c2441 + c2745;
+                let c2748: T = c2442 + self.jac[10][2];
+                let c2751: T = self.jac[10][3]
+                    + (c2445 + T::constant(0.7999999999999999) * c2730);
+                let c2752: T = T::constant(0.1) * c2731;
+                let c2753: T = c2447 + c2752;
+                let c2754: T = c2448 + c2752;
+                let c2755: T = c2449 + self.jac[10][4];
+                let c2758: T = self.jac[10][5]
+                    + (c2452 + T::constant(0.7999999999999999) * c2731);
+                let c2780: T = self.obs[10][0] - reference.track[10][0];
+                let c2784: T = T::constant(10.0) * c2746;
+                let c2797: T = T::constant(10.0) * c2747;
+                let c2808: T = T::constant(10.0) * c2748;
+                let c2821: T = T::constant(10.0) * c2751;
+                let c2836: T = self.obs[10][1] - reference.track[10][1];
+                let c2840: T = T::constant(10.0) * c2753;
+                let c2853: T = T::constant(10.0) * c2754;
+                let c2864: T = T::constant(10.0) * c2755;
+                let c2877: T = T::constant(10.0) * c2758;
+                let c2894: T = c50 * c2740 + c52 * c2741;
+                let c2897: T = c2740 * c2746 + c2741 * c2753;
+                let c2900: T = c132 * c2740 + c134 * c2741;
+                let c2903: T = c2740 * c2747 + c2741 * c2754;
+                let c2906: T = c2740 * c2748 + c2741 * c2755;
+                let c2912: T = c50 * c2741 + c52 * c2742;
+                let c2915: T = c2741 * c2746 + c2742 * c2753;
+                let c2918: T = c132 * c2741 + c134 * c2742;
+                let c2921: T = c2741 * c2747 + c2742 * c2754;
+                let c2924: T = c2741 * c2748 + c2742 * c2755;
+                let c3036: T = self.jac[11][0];
+                let c3037: T = self.jac[11][1];
+                let c3046: T = self.pen0_h[11][0];
+                let c3047: T = self.pen0_h[11][1];
+                let c3048: T = self.pen0_h[11][2];
+                let c3049: T = self.pen0_g[11][0];
+                let c3050: T = self.pen0_g[11][1];
+                let c3051: T = T::constant(0.1) * c3036;
+                let c3052: T = c2746 + c3051;
+                let c3053: T = c2747 + c3051;
+                let c3054: T = c2748 + self.jac[11][2];
+                let c3057: T = self.jac[11][3]
+                    + (c2751 + T::constant(0.8999999999999999) * c3036);
+                let c3058: T = T::constant(0.1) * c3037;
+                let c3059: T = c2753 + c3058;
+                let c3060: T = c2754 + c3058;
+                let c3061: T = c2755 + self.jac[11][4];
+                let c3064: T = self.jac[11][5]
+                    + (c2758 + T::constant(0.8999999999999999) * c3037);
+                let c3086: T = self.obs[11][0] - reference.track[11][0];
+                let c3090: T = T::constant(10.0) * c3052;
+                let c3103: T = T::constant(10.0) * c3053;
+                let c3114: T = T::constant(10.0) * c3054;
+                let c3127: T = T::constant(10.0) * c3057;
+                let c3142: T = self.obs[11][1] - reference.track[11][1];
+                let c3146: T = T::constant(10.0) * c3059;
+                let c3159: T = T::constant(10.0) * c3060;
+                let c3170: T = T::constant(10.0) * c3061;
+                let c3183: T = T::constant(10.0) * c3064;
+                let c3200: T = c50 * c3046 + c52 * c3047;
+                let c3203: T = c3046 * c3052 + c3047 * c3059;
+                let c3206: T = c132 * c3046 + c134 * c3047;
+                let c3209: T = c3046 * c3053 + c3047 * c3060;
+                let c3212: T = c3046 * c3054 + c3047 * c3061;
+                let c3218: T = c50 * c3047 + c52 * c3048;
+                let c3221: T = c3047 * c3052 + c3048 * c3059;
+                let c3224: T = c132 * c3047 + c134 * c3048;
+                let c3227: T = c3047 * c3053 + c3048 * c3060;
+                let c3230: T = c3047 * c3054 + c3048 * c3061;
+                let c3342: T = self.jac[12][0];
+                let c3343: T = self.jac[12][1];
+                let c3352: T = self.pen0_h[12][0];
+                let c3353: T = self.pen0_h[12][1];
+                let c3354: T = self.pen0_h[12][2];
+                let c3355: T = self.pen0_g[12][0];
+                let c3356: T = self.pen0_g[12][1];
+                let c3357: T = T::constant(0.1) * c3342;
+                let c3358: T = c3052 + c3357;
+                let c3359: T = c3053 + c3357;
+                let c3360: T = c3054 + self.jac[12][2];
+                let c3363: T = self.jac[12][3]
+                    + (c3057 + T::constant(0.9999999999999999) * c3342);
+                let c3364: T = T::constant(0.1) * c3343;
+                let c3365: T = c3059 + c3364;
+                let c3366: T = c3060 + c3364;
+                let c3367: T = c3061 + self.jac[12][4];
+                let c3370: T = self.jac[12][5]
+                    + (c3064 + T::constant(0.9999999999999999) * c3343);
+                let c3392: T = self.obs[12][0] - reference.track[12][0];
+                let c3396: T = T::constant(10.0) * c3358;
+                let c3409: T = T::constant(10.0) * c3359;
+                let c3420: T = T::constant(10.0) * c3360;
+                let c3433: T = T::constant(10.0) * c3363;
+                let c3448: T = self.obs[12][1] - reference.track[12][1];
+                let c3452: T = T::constant(10.0) * c3365;
+                let c3465: T = T::constant(10.0) * c3366;
+                let c3476: T = T::constant(10.0) * c3367;
+                let c3489: T = T::constant(10.0) * c3370;
+                let c3506: T = c50 * c3352 + c52 * c3353;
+                let c3509: T = c3352 * c3358 + c3353 * c3365;
+                let c3512: T = c132 * c3352 + c134 * c3353;
+                let c3515: T = c3352 * c3359 + c3353 * c3366;
+                let c3518: T = c3352 * c3360 + c3353 * c3367;
+                let c3524: T = c50 * c3353 + c52 * c3354;
+                let c3527: T = c3353 * c3358 + c3354 * c3365;
+                let c3530: T = c132 * c3353 + c134 * c3354;
+                let c3533: T = c3353 * c3359 + c3354 * c3366;
+                let c3536: T = c3353 * c3360 + c3354 * c3367;
+                let c3648: T = self.jac[13][0];
+                let c3649: T = self.jac[13][1];
+                let c3658: T = self.pen0_h[13][0];
+                let c3659: T = self.pen0_h[13][1];
+                let c3660: T = self.pen0_h[13][2];
+                let c3661: T = self.pen0_g[13][0];
+                let c3662: T = self.pen0_g[13][1];
+                let c3663: T = T::constant(0.1) * c3648;
+                let c3664: T = c3358 + c3663;
+                let c3665: T = c3359 + c3663;
+                let c3666: T = c3360 + self.jac[13][2];
+                let c3669: T = self.jac[13][3]
+                    + (c3363 + T::constant(1.0999999999999999) * c3648);
+                let c3670: T = T::constant(0.1) * c3649;
+                let c3671: T = c3365 + c3670;
+                let c3672: T = c3366 + c3670;
+                let c3673: T = c3367 + self.jac[13][4];
+                let c3676: T = self.jac[13][5]
+                    + (c3370 + T::constant(1.0999999999999999) * c3649);
+                let c3698: T = self.obs[13][0] - reference.track[13][0];
+                let c3702: T = T::constant(10.0) * c3664;
+                let c3715: T = T::constant(10.0) * c3665;
+                let c3726: T = T::constant(10.0) * c3666;
+                let c3739: T = T::constant(10.0) * c3669;
+                let c3754: T = self.obs[13][1] - reference.track[13][1];
+                let c3758: T = T::constant(10.0) * c3671;
+                let c3771: T = T::constant(10.0) * c3672;
+                let c3782: T = T::constant(10.0) * c3673;
+                let c3795: T = T::constant(10.0) * c3676;
+                let c3812: T = c50 * c3658 + c52 * c3659;
+                let c3815: T = c3658 * c3664 + c3659 * c3671;
+                let c3818: T = c132 * c3658 + c134 * c3659;
+                let c3821: T = c3658 * c3665 + c3659 * c3672;
+                let c3824: T = c3658 * c3666 + c3659 * c3673;
+                let c3830: T = c50 * c3659 + c52 * c3660;
+                let c3833: T = c3659 * c3664 + c3660 * c3671;
+                let c3836: T = c132 * c3659 + c134 * c3660;
+                let c3839: T = c3659 * c3665 + c3660 * c3672;
+                let c3842: T = c3659 * c3666 + c3660 * c3673;
+                let c3954: T = self.jac[14][0];
+                let c3955: T = self.jac[14][1];
+                let c3964: T = self.pen0_h[14][0];
+                let c3965: T = self.pen0_h[14][1];
+                let c3966: T = self.pen0_h[14][2];
+                let c3967: T = self.pen0_g[14][0];
+                let c3968: T = self.pen0_g[14][1];
+                let c3969: T = T::constant(0.1) * c3954;
+                let c3970: T = c3664 + c3969;
+                let c3971: T = c3665 + c3969;
+                let c3972: T = c3666 + self.jac[14][2];
+                let c3975: T = self.jac[14][3] + (c3669 + T::constant(1.2) * c3954);
+                let c3976: T = T::constant(0.1) * c3955;
+                let c3977: T = c3671 + c3976;
+                let c3978: T = c3672 + c3976;
+                let c3979: T = c3673 + self.jac[14][4];
+                let c3982: T = self.jac[14][5] + (c3676 + T::constant(1.2) * c3955);
+                let c4004: T = self.obs[14][0] - reference.track[14][0];
+                let c4008: T = T::constant(10.0) * c3970;
+                let c4021: T = T::constant(10.0) * c3971;
+                let c4032: T = T::constant(10.0) * c3972;
+                let c4045: T = T::constant(10.0) * c3975;
+                let c4060: T = self.obs[14][1] - reference.track[14][1];
+                let c4064: T = T::constant(10.0) * c3977;
+                let c4077: T = T::constant(10.0) * c3978;
+                let c4088: T = T::constant(10.0) * c3979;
+                let c4101: T = T::constant(10.0) * c3982;
+                let c4118: T = c50 * c3964 + c52 * c3965;
+                let c4121: T = c3964 * c3970 + c3965 * c3977;
+                let c4124: T = c132 * c3964 + c134 * c3965;
+                let c4127: T = c3964 * c3971 + c3965 * c3978;
+                let c4130: T = c3964 * c3972 + c3965 * c3979;
+                let c4136: T = c50 * c3965 + c52 * c3966;
+                let c4139: T = c3965 * c3970 + c3966 * c3977;
+                let c4142: T = c132 * c3965 + c134 * c3966;
+                let c4145: T = c3965 * c3971 + c3966 * c3978;
+                let c4148: T = c3965 * c3972 + c3966 * c3979;
+                let c4155: T = c13 + uprev[0] * T::constant(-0.1) + c0 * T::constant(0.4)
+                    + c23 + c72 * c74 + c85 * c86 + c50 * c62 + c52 * c63 + c74 * c163
+                    + c86 * c191 + c50 * c143 + c52 * c144 + c74 * c343 + c86 * c392
+                    + c50 * c315 + c52 * c316 + c74 * c640 + c86 * c696 + c50 * c605
+                    + c52 * c606 + c74 * c945 + c86 * c1001 + c50 * c909 + c52 * c910
+                    + c74 * c1250 + c86 * c1306 + c50 * c1214 + c52 * c1215 + c74 * c1556
+                    + c86 * c1612 + c50 * c1519 + c52 * c1520 + c74 * c1862 + c86 * c1918
+                    + c50 * c1825 + c52 * c1826 + c74 * c2168 + c86 * c2224 + c50 * c2131
+                    + c52 * c2132 + c74 * c2474 + c86 * c2530 + c50 * c2437 + c52 * c2438
+                    + c74 * c2780 + c86 * c2836 + c50 * c2743 + c52 * c2744 + c74 * c3086
+                    + c86 * c3142 + c50 * c3049 + c52 * c3050 + c74 * c3392 + c86 * c3448
+                    + c50 * c3355 + c52 * c3356 + c74 * c3698 + c86 * c3754 + c50 * c3661
+                    + c52 * c3662 + c74 * c4004 + c86 * c4060 + c50 * c3967
+                    + c52 * c3968;
+                let c4159: T = c89
+                    + (c77
+                        + (c89
+                            + (c77
+                                + (c89
+                                    + (c77
+                                        + (c89
+                                            + (c77
+                                                + (c89
+                                                    + (c77
+                                                        + (c89
+                                                            + (c77
+                                                                + (c89
+                                                                    + (c77
+                                                                        + (c89
+                                                                            + (c77
+                                                                                + (c89
+                                                                                    + (c77
+                                                                                        + (c89
+                                                                                            + (c77
+                                                                                                + (c89
+                                                                                                    + (c77
+                                                                                                        + (c89
+                                                                                                            + (c77
+                                                                                                                + (c89
+                                                                                                                    + (c77
+                                                                                                                        + (c89
+                                                                                                                            + (c77
+                                                                                                                                + (T::constant(0.4) + c77 + c89 + c50 * c100 + c52 * c106))
+                                                                                                                            + c50 * c224 + c52 * c236)) + c50 * c450 + c52 * c468))
+                                                                                                            + c50 * c754 + c52 * c772)) + c50 * c1059 + c52 * c1077))
+                                                                                            + c50 * c1364 + c52 * c1382)) + c50 * c1670 + c52 * c1688))
+                                                                            + c50 * c1976 + c52 * c1994)) + c50 * c2282 + c52 * c2300))
+                                                            + c50 * c2588 + c52 * c2606)) + c50 * c2894 + c52 * c2912))
+                                            + c50 * c3200 + c52 * c3218)) + c50 * c3506 + c52 * c3524))
+                            + c50 * c3812 + c52 * c3830)) + c50 * c4118 + c52 * c4136;
+                let c4163: T = c17 + uprev[1] * T::constant(-0.1) + c1 * T::constant(0.4)
+                    + c27 + c72 * c79 + c85 * c91 + c51 * c62 + c53 * c63 + c163 * c167
+                    + c191 * c195 + c143 * c146 + c144 * c148 + c343 * c347 + c392 * c396
+                    + c315 * c318 + c316 * c321 + c640 * c644 + c696 * c700 + c605 * c608
+                    + c606 * c614 + c945 * c949 + c1001 * c1005 + c909 * c912
+                    + c910 * c919 + c1250 * c1254 + c1306 * c1310 + c1214 * c1217
+                    + c1215 * c1224 + c1556 * c1560 + c1612 * c1616 + c1519 * c1522
+                    + c1520 * c1529 + c1862 * c1866 + c1918 * c1922 + c1825 * c1828
+                    + c1826 * c1835 + c2168 * c2172 + c2224 * c2228 + c2131 * c2134
+                    + c2132 * c2141 + c2474 * c2478 + c2530 * c2534 + c2437 * c2440
+                    + c2438 * c2447 + c2780 * c2784 + c2836 * c2840 + c2743 * c2746
+                    + c2744 * c2753 + c3086 * c3090 + c3142 * c3146 + c3049 * c3052
+                    + c3050 * c3059 + c3392 * c3396 + c3448 * c3452 + c3355 * c3358
+                    + c3356 * c3365 + c3698 * c3702 + c3754 * c3758 + c3661 * c3664
+                    + c3662 * c3671 + c4004 * c4008 + c4060 * c4064 + c3967 * c3970
+                    + c3968 * c3977;
+                let c4167: T = c50 * c79 + c52 * c91 + c51 * c100 + c53 * c106
+                    + c50 * c167 + c52 * c195 + c146 * c224 + c148 * c236 + c50 * c347
+                    + c52 * c396 + c318 * c450 + c321 * c468 + c50 * c644 + c52 * c700
+                    + c608 * c754 + c614 * c772 + c50 * c949 + c52 * c1005 + c912 * c1059
+                    + c919 * c1077 + c50 * c1254 + c52 * c1310 + c1217 * c1364
+                    + c1224 * c1382 + c50 * c1560 + c52 * c1616 + c1522 * c1670
+                    + c1529 * c1688 + c50 * c1866 + c52 * c1922 + c1828 * c1976
+                    + c1835 * c1994 + c50 * c2172 + c52 * c2228 + c2134 * c2282
+                    + c2141 * c2300 + c50 * c2478 + c52 * c2534 + c2440 * c2588
+                    + c2447 * c2606 + c50 * c2784 + c52 * c2840 + c2746 * c2894
+                    + c2753 * c2912 + c50 * c3090 + c52 * c3146 + c3052 * c3200
+                    + c3059 * c3218 + c50 * c3396 + c52 * c3452 + c3358 * c3506
+                    + c3365 * c3524 + c50 * c3702 + c52 * c3758 + c3664 * c3812
+                    + c3671 * c3830 + c50 * c4008 + c52 * c4064 + c3970 * c4118
+                    + c3977 * c4136;
+                let c4171: T = T::constant(0.4) + c51 * c79 + c53 * c91
+                    + c51 * (c51 * c59 + c53 * c60) + c53 * (c51 * c60 + c53 * c61)
+                    + c146 * c167 + c148 * c195 + c146 * c227 + c148 * c239 + c318 * c347
+                    + c321 * c396 + c318 * c453 + c321 * c471 + c608 * c644 + c614 * c700
+                    + c608 * c757 + c614 * c775 + c912 * c949 + c919 * c1005
+                    + c912 * c1062 + c919 * c1080 + c1217 * c1254 + c1224 * c1310
+                    + c1217 * c1367 + c1224 * c1385 + c1522 * c1560 + c1529 * c1616
+                    + c1522 * c1673 + c1529 * c1691 + c1828 * c1866 + c1835 * c1922
+                    + c1828 * c1979 + c1835 * c1997 + c2134 * c2172 + c2141 * c2228
+                    + c2134 * c2285 + c2141 * c2303 + c2440 * c2478 + c2447 * c2534
+                    + c2440 * c2591 + c2447 * c2609 + c2746 * c2784 + c2753 * c2840
+                    + c2746 * c2897 + c2753 * c2915 + c3052 * c3090 + c3059 * c3146
+                    + c3052 * c3203 + c3059 * c3221 + c3358 * c3396 + c3365 * c3452
+                    + c3358 * c3509 + c3365 * c3527 + c3664 * c3702 + c3671 * c3758
+                    + c3664 * c3815 + c3671 * c3833 + c3970 * c4008 + c3977 * c4064
+                    + c3970 * c4121 + c3977 * c4139;
+                let c4175: T = c13 + c0 * T::constant(-0.1) + c2 * T::constant(0.4)
+                    + c4 * T::constant(-0.1) + c163 * c174 + c191 * c202 + c132 * c143
+                    + c134 * c144 + c174 * c343 + c202 * c392 + c132 * c315 + c134 * c316
+                    + c174 * c640 + c202 * c696 + c132 * c605 + c134 * c606 + c174 * c945
+                    + c202 * c1001 + c132 * c909 + c134 * c910 + c174 * c1250
+                    + c202 * c1306 + c132 * c1214 + c134 * c1215 + c174 * c1556
+                    + c202 * c1612 + c132 * c1519 + c134 * c1520 + c174 * c1862
+                    + c202 * c1918 + c132 * c1825 + c134 * c1826 + c174 * c2168
+                    + c202 * c2224 + c132 * c2131 + c134 * c2132 + c174 * c2474
+                    + c202 * c2530 + c132 * c2437 + c134 * c2438 + c174 * c2780
+                    + c202 * c2836 + c132 * c2743 + c134 * c2744 + c174 * c3086
+                    + c202 * c3142 + c132 * c3049 + c134 * c3050 + c174 * c3392
+                    + c202 * c3448 + c132 * c3355 + c134 * c3356 + c174 * c3698
+                    + c202 * c3754 + c132 * c3661 + c134 * c3662 + c174 * c4004
+                    + c202 * c4060 + c132 * c3967 + c134 * c3968;
+                let c4179: T = c205
+                    + (c177
+                        + (c205
+                            + (c177
+                                + (c205
+                                    + (c177
+                                        + (c205
+                                            + (c177
+                                                + (c205
+                                                    + (c177
+                                                        + (c205
+                                                            + (c177
+                                                                + (c205
+                                                                    + (c177
+                                                                        + (c205
+                                                                            + (c177
+                                                                                + (c205
+                                                                                    + (c177
+                                                                                        + (c205
+                                                                                            + (c177
+                                                                                                + (c205
+                                                                                                    + (c177
+                                                                                                        + (c205
+                                                                                                            + (c177
+                                                                                                                + (c205
+                                                                                                                    + (c177
+                                                                                                                        + (T::constant(-0.1) + c177 + c205 + c132 * c224
+                                                                                                                            + c134 * c236)) + c132 * c450 + c134 * c468)) + c132 * c754
+                                                                                                            + c134 * c772)) + c132 * c1059 + c134 * c1077))
+                                                                                            + c132 * c1364 + c134 * c1382)) + c132 * c1670
+                                                                                    + c134 * c1688)) + c132 * c1976 + c134 * c1994))
+                                                                    + c132 * c2282 + c134 * c2300)) + c132 * c2588
+                                                            + c134 * c2606)) + c132 * c2894 + c134 * c2912))
+                                            + c132 * c3200 + c134 * c3218)) + c132 * c3506
+                                    + c134 * c3524)) + c132 * c3812 + c134 * c3830))
+                    + c132 * c4118 + c134 * c4136;
+                let c4183: T = c146 * c174 + c148 * c202 + c132 * c227 + c134 * c239
+                    + c174 * c318 + c202 * c321 + c132 * c453 + c134 * c471 + c174 * c608
+                    + c202 * c614 + c132 * c757 + c134 * c775 + c174 * c912 + c202 * c919
+                    + c132 * c1062 + c134 * c1080 + c174 * c1217 + c202 * c1224
+                    + c132 * c1367 + c134 * c1385 + c174 * c1522 + c202 * c1529
+                    + c132 * c1673 + c134 * c1691 + c174 * c1828 + c202 * c1835
+                    + c132 * c1979 + c134 * c1997 + c174 * c2134 + c202 * c2141
+                    + c132 * c2285 + c134 * c2303 + c174 * c2440 + c202 * c2447
+                    + c132 * c2591 + c134 * c2609 + c174 * c2746 + c202 * c2753
+                    + c132 * c2897 + c134 * c2915 + c174 * c3052 + c202 * c3059
+                    + c132 * c3203 + c134 * c3221 + c174 * c3358 + c202 * c3365
+                    + c132 * c3509 + c134 * c3527 + c174 * c3664 + c202 * c3671
+                    + c132 * c3815 + c134 * c3833 + c174 * c3970 + c202 * c3977
+                    + c132 * c4121 + c134 * c4139;
+                let c4187: T = c209
+                    + (c180
+                        + (c209
+                            + (c180
+                                + (c209
+                                    + (c180
+                                        + (c209
+                                            + (c180
+                                                + (c209
+                                                    + (c180
+                                                        + (c209
+                                                            + (c180
+                                                                + (c209
+                                                                    + (c180
+                                                                        + (c209
+                                                                            + (c180
+                                                                                + (c209
+                                                                                    + (c180
+                                                                                        + (c209
+                                                                                            + (c180
+                                                                                                + (c209
+                                                                                                    + (c180
+                                                                                                        + (c209
+                                                                                                            + (c180
+                                                                                                                + (c209
+                                                                                                                    + (c180
+                                                                                                                        + (T::constant(0.4) + c180 + c209 + c132 * c230
+                                                                                                                            + c134 * c242)) + c132 * c456 + c134 * c474)) + c132 * c760
+                                                                                                            + c134 * c778)) + c132 * c1065 + c134 * c1083))
+                                                                                            + c132 * c1370 + c134 * c1388)) + c132 * c1676
+                                                                                    + c134 * c1694)) + c132 * c1982 + c134 * c2000))
+                                                                    + c132 * c2288 + c134 * c2306)) + c132 * c2594
+                                                            + c134 * c2612)) + c132 * c2900 + c134 * c2918))
+                                            + c132 * c3206 + c134 * c3224)) + c132 * c3512
+                                    + c134 * c3530)) + c132 * c3818 + c134 * c3836))
+                    + c132 * c4124 + c134 * c4142;
+                let c4191: T = c17 + c1 * T::constant(-0.1) + c3 * T::constant(0.4)
+                    + c5 * T::constant(-0.1) + c163 * c182 + c191 * c211 + c133 * c143
+                    + c135 * c144 + c343 * c360 + c392 * c409 + c315 * c319 + c316 * c322
+                    + c640 * c657 + c696 * c713 + c605 * c609 + c606 * c615 + c945 * c962
+                    + c1001 * c1018 + c909 * c913 + c910 * c920 + c1250 * c1267
+                    + c1306 * c1323 + c1214 * c1218 + c1215 * c1225 + c1556 * c1573
+                    + c1612 * c1629 + c1519 * c1523 + c1520 * c1530 + c1862 * c1879
+                    + c1918 * c1935 + c1825 * c1829 + c1826 * c1836 + c2168 * c2185
+                    + c2224 * c2241 + c2131 * c2135 + c2132 * c2142 + c2474 * c2491
+                    + c2530 * c2547 + c2437 * c2441 + c2438 * c2448 + c2780 * c2797
+                    + c2836 * c2853 + c2743 * c2747 + c2744 * c2754 + c3086 * c3103
+                    + c3142 * c3159 + c3049 * c3053 + c3050 * c3060 + c3392 * c3409
+                    + c3448 * c3465 + c3355 * c3359 + c3356 * c3366 + c3698 * c3715
+                    + c3754 * c3771 + c3661 * c3665 + c3662 * c3672 + c4004 * c4021
+                    + c4060 * c4077 + c3967 * c3971 + c3968 * c3978;
+                let c4195: T = c50 * c182 + c52 * c211 + c133 * c224 + c135 * c236
+                    + c50 * c360 + c52 * c409 + c319 * c450 + c322 * c468 + c50 * c657
+                    + c52 * c713 + c609 * c754 + c615 * c772 + c50 * c962 + c52 * c1018
+                    + c913 * c1059 + c920 * c1077 + c50 * c1267 + c52 * c1323
+                    + c1218 * c1364 + c1225 * c1382 + c50 * c1573 + c52 * c1629
+                    + c1523 * c1670 + c1530 * c1688 + c50 * c1879 + c52 * c1935
+                    + c1829 * c1976 + c1836 * c1994 + c50 * c2185 + c52 * c2241
+                    + c2135 * c2282 + c2142 * c2300 + c50 * c2491 + c52 * c2547
+                    + c2441 * c2588 + c2448 * c2606 + c50 * c2797 + c52 * c2853
+                    + c2747 * c2894 + c2754 * c2912 + c50 * c3103 + c52 * c3159
+                    + c3053 * c3200 + c3060 * c3218 + c50 * c3409 + c52 * c3465
+                    + c3359 * c3506 + c3366 * c3524 + c50 * c3715 + c52 * c3771
+                    + c3665 * c3812 + c3672 * c3830 + c50 * c4021 + c52 * c4077
+                    + c3971 * c4118 + c3978 * c4136;
+                let c4199: T = T::constant(-0.1) + c146 * c182 + c148 * c211
+                    + c133 * c227 + c135 * c239 + c318 * c360 + c321 * c409 + c319 * c453
+                    + c322 * c471 + c608 * c657 + c614 * c713 + c609 * c757 + c615 * c775
+                    + c912 * c962 + c919 * c1018 + c913 * c1062 + c920 * c1080
+                    + c1217 * c1267 + c1224 * c1323 + c1218 * c1367 + c1225 * c1385
+                    + c1522 * c1573 + c1529 * c1629 + c1523 * c1673 + c1530 * c1691
+                    + c1828 * c1879 + c1835 * c1935 + c1829 * c1979 + c1836 * c1997
+                    + c2134 * c2185 + c2141 * c2241 + c2135 * c2285 + c2142 * c2303
+                    + c2440 * c2491 + c2447 * c2547 + c2441 * c2591 + c2448 * c2609
+                    + c2746 * c2797 + c2753 * c2853 + c2747 * c2897 + c2754 * c2915
+                    + c3052 * c3103 + c3059 * c3159 + c3053 * c3203 + c3060 * c3221
+                    + c3358 * c3409 + c3365 * c3465 + c3359 * c3509 + c3366 * c3527
+                    + c3664 * c3715 + c3671 * c3771 + c3665 * c3815 + c3672 * c3833
+                    + c3970 * c4021 + c3977 * c4077 + c3971 * c4121 + c3978 * c4139;
+                let c4203: T = c132 * c182 + c134 * c211 + c133 * c230 + c135 * c242
+                    + c132 * c360 + c134 * c409 + c319 * c456 + c322 * c474 + c132 * c657
+                    + c134 * c713 + c609 * c760 + c615 * c778 + c132 * c962
+                    + c134 * c1018 + c913 * c1065 + c920 * c1083 + c132 * c1267
+                    + c134 * c1323 + c1218 * c1370 + c1225 * c1388 + c132 * c1573
+                    + c134 * c1629 + c1523 * c1676 + c1530 * c1694 + c132 * c1879
+                    + c134 * c1935 + c1829 * c1982 + c1836 * c2000 + c132 * c2185
+                    + c134 * c2241 + c2135 * c2288 + c2142 * c2306 + c132 * c2491
+                    + c134 * c2547 + c2441 * c2594 + c2448 * c2612 + c132 * c2797
+                    + c134 * c2853 + c2747 * c2900 + c2754 * c2918 + c132 * c3103
+                    + c134 * c3159 + c3053 * c3206 + c3060 * c3224 + c132 * c3409
+                    + c134 * c3465 + c3359 * c3512 + c3366 * c3530 + c132 * c3715
+                    + c134 * c3771 + c3665 * c3818 + c3672 * c3836 + c132 * c4021
+                    + c134 * c4077 + c3971 * c4124 + c3978 * c4142;
+                let c4207: T = T::constant(0.4) + c133 * c182 + c135 * c211
+                    + c133 * (c133 * c140 + c135 * c141)
+                    + c135 * (c133 * c141 + c135 * c142) + c319 * c360 + c322 * c409
+                    + c319 * c459 + c322 * c477 + c609 * c657 + c615 * c713 + c609 * c763
+                    + c615 * c781 + c913 * c962 + c920 * c1018 + c913 * c1068
+                    + c920 * c1086 + c1218 * c1267 + c1225 * c1323 + c1218 * c1373
+                    + c1225 * c1391 + c1523 * c1573 + c1530 * c1629 + c1523 * c1679
+                    + c1530 * c1697 + c1829 * c1879 + c1836 * c1935 + c1829 * c1985
+                    + c1836 * c2003 + c2135 * c2185 + c2142 * c2241 + c2135 * c2291
+                    + c2142 * c2309 + c2441 * c2491 + c2448 * c2547 + c2441 * c2597
+                    + c2448 * c2615 + c2747 * c2797 + c2754 * c2853 + c2747 * c2903
+                    + c2754 * c2921 + c3053 * c3103 + c3060 * c3159 + c3053 * c3209
+                    + c3060 * c3227 + c3359 * c3409 + c3366 * c3465 + c3359 * c3515
+                    + c3366 * c3533 + c3665 * c3715 + c3672 * c3771 + c3665 * c3821
+                    + c3672 * c3839 + c3971 * c4021 + c3978 * c4077 + c3971 * c4127
+                    + c3978 * c4145;
+                let c4211: T = c13 + c23 + c4 * T::constant(0.30000000000000004)
+                    + c343 * c371 + c392 * c420 + c304 * c315 + c306 * c316 + c640 * c668
+                    + c696 * c724 + c605 * c610 + c606 * c616 + c945 * c973
+                    + c1001 * c1029 + c909 * c914 + c910 * c921 + c1250 * c1278
+                    + c1306 * c1334 + c1214 * c1219 + c1215 * c1226 + c1556 * c1584
+                    + c1612 * c1640 + c1519 * c1524 + c1520 * c1531 + c1862 * c1890
+                    + c1918 * c1946 + c1825 * c1830 + c1826 * c1837 + c2168 * c2196
+                    + c2224 * c2252 + c2131 * c2136 + c2132 * c2143 + c2474 * c2502
+                    + c2530 * c2558 + c2437 * c2442 + c2438 * c2449 + c2780 * c2808
+                    + c2836 * c2864 + c2743 * c2748 + c2744 * c2755 + c3086 * c3114
+                    + c3142 * c3170 + c3049 * c3054 + c3050 * c3061 + c3392 * c3420
+                    + c3448 * c3476 + c3355 * c3360 + c3356 * c3367 + c3698 * c3726
+                    + c3754 * c3782 + c3661 * c3666 + c3662 * c3673 + c4004 * c4032
+                    + c4060 * c4088 + c3967 * c3972 + c3968 * c3979;
+                let c4215: T = c50 * c371 + c52 * c420 + c304 * c450 + c306 * c468
+                    + c50 * c668 + c52 * c724 + c610 * c754 + c616 * c772 + c50 * c973
+                    + c52 * c1029 + c914 * c1059 + c921 * c1077 + c50 * c1278
+                    + c52 * c1334 + c1219 * c1364 + c1226 * c1382 + c50 * c1584
+                    + c52 * c1640 + c1524 * c1670 + c1531 * c1688 + c50 * c1890
+                    + c52 * c1946 + c1830 * c1976 + c1837 * c1994 + c50 * c2196
+                    + c52 * c2252 + c2136 * c2282 + c2143 * c2300 + c50 * c2502
+                    + c52 * c2558 + c2442 * c2588 + c2449 * c2606 + c50 * c2808
+                    + c52 * c2864 + c2748 * c2894 + c2755 * c2912 + c50 * c3114
+                    + c52 * c3170 + c3054 * c3200 + c3061 * c3218 + c50 * c3420
+                    + c52 * c3476 + c3360 * c3506 + c3367 * c3524 + c50 * c3726
+                    + c52 * c3782 + c3666 * c3812 + c3673 * c3830 + c50 * c4032
+                    + c52 * c4088 + c3972 * c4118 + c3979 * c4136;
+                let c4219: T = c318 * c371 + c321 * c420 + c304 * c453 + c306 * c471
+                    + c608 * c668 + c614 * c724 + c610 * c757 + c616 * c775 + c912 * c973
+                    + c919 * c1029 + c914 * c1062 + c921 * c1080 + c1217 * c1278
+                    + c1224 * c1334 + c1219 * c1367 + c1226 * c1385 + c1522 * c1584
+                    + c1529 * c1640 + c1524 * c1673 + c1531 * c1691 + c1828 * c1890
+                    + c1835 * c1946 + c1830 * c1979 + c1837 * c1997 + c2134 * c2196
+                    + c2141 * c2252 + c2136 * c2285 + c2143 * c2303 + c2440 * c2502
+                    + c2447 * c2558 + c2442 * c2591 + c2449 * c2609 + c2746 * c2808
+                    + c2753 * c2864 + c2748 * c2897 + c2755 * c2915 + c3052 * c3114
+                    + c3059 * c3170 + c3054 * c3203 + c3061 * c3221 + c3358 * c3420
+                    + c3365 * c3476 + c3360 * c3509 + c3367 * c3527 + c3664 * c3726
+                    + c3671 * c3782 + c3666 * c3815 + c3673 * c3833 + c3970 * c4032
+                    + c3977 * c4088 + c3972 * c4121 + c3979 * c4139;
+                let c4223: T = T::constant(-0.1) + c132 * c371 + c134 * c420
+                    + c304 * c456 + c306 * c474 + c132 * c668 + c134 * c724 + c610 * c760
+                    + c616 * c778 + c132 * c973 + c134 * c1029 + c914 * c1065
+                    + c921 * c1083 + c132 * c1278 + c134 * c1334 + c1219 * c1370
+                    + c1226 * c1388 + c132 * c1584 + c134 * c1640 + c1524 * c1676
+                    + c1531 * c1694 + c132 * c1890 + c134 * c1946 + c1830 * c1982
+                    + c1837 * c2000 + c132 * c2196 + c134 * c2252 + c2136 * c2288
+                    + c2143 * c2306 + c132 * c2502 + c134 * c2558 + c2442 * c2594
+                    + c2449 * c2612 + c132 * c2808 + c134 * c2864 + c2748 * c2900
+                    + c2755 * c2918 + c132 * c3114 + c134 * c3170 + c3054 * c3206
+                    + c3061 * c3224 + c132 * c3420 + c134 * c3476 + c3360 * c3512
+                    + c3367 * c3530 + c132 * c3726 + c134 * c3782 + c3666 * c3818
+                    + c3673 * c3836 + c132 * c4032 + c134 * c4088 + c3972 * c4124
+                    + c3979 * c4142;
+                let c4227: T = c319 * c371 + c322 * c420 + c304 * c459 + c306 * c477
+                    + c609 * c668 + c615 * c724 + c610 * c763 + c616 * c781 + c913 * c973
+                    + c920 * c1029 + c914 * c1068 + c921 * c1086 + c1218 * c1278
+                    + c1225 * c1334 + c1219 * c1373 + c1226 * c1391 + c1523 * c1584
+                    + c1530 * c1640 + c1524 * c1679 + c1531 * c1697 + c1829 * c1890
+                    + c1836 * c1946 + c1830 * c1985 + c1837 * c2003 + c2135 * c2196
+                    + c2142 * c2252 + c2136 * c2291 + c2143 * c2309 + c2441 * c2502
+                    + c2448 * c2558 + c2442 * c2597 + c2449 * c2615 + c2747 * c2808
+                    + c2754 * c2864 + c2748 * c2903 + c2755 * c2921 + c3053 * c3114
+                    + c3060 * c3170 + c3054 * c3209 + c3061 * c3227 + c3359 * c3420
+                    + c3366 * c3476 + c3360 * c3515 + c3367 * c3533 + c3665 * c3726
+                    + c3672 * c3782 + c3666 * c3821 + c3673 * c3839 + c3971 * c4032
+                    + c3978 * c4088 + c3972 * c4127 + c3979 * c4145;
+                let c4231: T = T::constant(0.30000000000000004) + c304 * c371
+                    + c306 * c420 + c304 * c462 + c306 * c480 + c610 * c668 + c616 * c724
+                    + c610 * c766 + c616 * c784 + c914 * c973 + c921 * c1029
+                    + c914 * c1071 + c921 * c1089 + c1219 * c1278 + c1226 * c1334
+                    + c1219 * c1376 + c1226 * c1394 + c1524 * c1584 + c1531 * c1640
+                    + c1524 * c1682 + c1531 * c1700 + c1830 * c1890 + c1837 * c1946
+                    + c1830 * c1988 + c1837 * c2006 + c2136 * c2196 + c2143 * c2252
+                    + c2136 * c2294 + c2143 * c2312 + c2442 * c2502 + c2449 * c2558
+                    + c2442 * c2600 + c2449 * c2618 + c2748 * c2808 + c2755 * c2864
+                    + c2748 * c2906 + c2755 * c2924 + c3054 * c3114 + c3061 * c3170
+                    + c3054 * c3212 + c3061 * c3230 + c3360 * c3420 + c3367 * c3476
+                    + c3360 * c3518 + c3367 * c3536 + c3666 * c3726 + c3673 * c3782
+                    + c3666 * c3824 + c3673 * c3842 + c3972 * c4032 + c3979 * c4088
+                    + c3972 * c4130 + c3979 * c4148;
+                let c4235: T = c17 + c27 + c5 * T::constant(0.30000000000000004)
+                    + c343 * c381 + c392 * c433 + c305 * c315 + c307 * c316 + c640 * c681
+                    + c696 * c737 + c605 * c612 + c606 * c618 + c945 * c986
+                    + c1001 * c1042 + c909 * c917 + c910 * c924 + c1250 * c1291
+                    + c1306 * c1347 + c1214 * c1222 + c1215 * c1229 + c1556 * c1597
+                    + c1612 * c1653 + c1519 * c1527 + c1520 * c1534 + c1862 * c1903
+                    + c1918 * c1959 + c1825 * c1833 + c1826 * c1840 + c2168 * c2209
+                    + c2224 * c2265 + c2131 * c2139 + c2132 * c2146 + c2474 * c2515
+                    + c2530 * c2571 + c2437 * c2445 + c2438 * c2452 + c2780 * c2821
+                    + c2836 * c2877 + c2743 * c2751 + c2744 * c2758 + c3086 * c3127
+                    + c3142 * c3183 + c3049 * c3057 + c3050 * c3064 + c3392 * c3433
+                    + c3448 * c3489 + c3355 * c3363 + c3356 * c3370 + c3698 * c3739
+                    + c3754 * c3795 + c3661 * c3669 + c3662 * c3676 + c4004 * c4045
+                    + c4060 * c4101 + c3967 * c3975 + c3968 * c3982;
+                let c4239: T = c50 * c381 + c52 * c433 + c305 * c450 + c307 * c468
+                    + c50 * c681 + c52 * c737 + c612 * c754 + c618 * c772 + c50 * c986
+                    + c52 * c1042 + c917 * c1059 + c924 * c1077 + c50 * c1291
+                    + c52 * c1347 + c1222 * c1364 + c1229 * c1382 + c50 * c1597
+                    + c52 * c1653 + c1527 * c1670 + c1534 * c1688 + c50 * c1903
+                    + c52 * c1959 + c1833 * c1976 + c1840 * c1994 + c50 * c2209
+                    + c52 * c2265 + c2139 * c2282 + c2146 * c2300 + c50 * c2515
+                    + c52 * c2571 + c2445 * c2588 + c2452 * c2606 + c50 * c2821
+                    + c52 * c2877 + c2751 * c2894 + c2758 * c2912 + c50 * c3127
+                    + c52 * c3183 + c3057 * c3200 + c3064 * c3218 + c50 * c3433
+                    + c52 * c3489 + c3363 * c3506 + c3370 * c3524 + c50 * c3739
+                    + c52 * c3795 + c3669 * c3812 + c3676 * c3830 + c50 * c4045
+                    + c52 * c4101 + c3975 * c4118 + c3982 * c4136;
+                let c4243: T = c318 * c381 + c321 * c433 + c305 * c453 + c307 * c471
+                    + c608 * c681 + c614 * c737 + c612 * c757 + c618 * c775 + c912 * c986
+                    + c919 * c1042 + c917 * c1062 + c924 * c1080 + c1217 * c1291
+                    + c1224 * c1347 + c1222 * c1367 + c1229 * c1385 + c1522 * c1597
+                    + c1529 * c1653 + c1527 * c1673 + c1534 * c1691 + c1828 * c1903
+                    + c1835 * c1959 + c1833 * c1979 + c1840 * c1997 + c2134 * c2209
+                    + c2141 * c2265 + c2139 * c2285 + c2146 * c2303 + c2440 * c2515
+                    + c2447 * c2571 + c2445 * c2591 + c2452 * c2609 + c2746 * c2821
+                    + c2753 * c2877 + c2751 * c2897 + c2758 * c2915 + c3052 * c3127
+                    + c3059 * c3183 + c3057 * c3203 + c3064 * c3221 + c3358 * c3433
+                    + c3365 * c3489 + c3363 * c3509 + c3370 * c3527 + c3664 * c3739
+                    + c3671 * c3795 + c3669 * c3815 + c3676 * c3833 + c3970 * c4045
+                    + c3977 * c4101 + c3975 * c4121 + c3982 * c4139;
+                let c4247: T = c132 * c381 + c134 * c433 + c305 * c456 + c307 * c474
+                    + c132 * c681 + c134 * c737 + c612 * c760 + c618 * c778 + c132 * c986
+                    + c134 * c1042 + c917 * c1065 + c924 * c1083 + c132 * c1291
+                    + c134 * c1347 + c1222 * c1370 + c1229 * c1388 + c132 * c1597
+                    + c134 * c1653 + c1527 * c1676 + c1534 * c1694 + c132 * c1903
+                    + c134 * c1959 + c1833 * c1982 + c1840 * c2000 + c132 * c2209
+                    + c134 * c2265 + c2139 * c2288 + c2146 * c2306 + c132 * c2515
+                    + c134 * c2571 + c2445 * c2594 + c2452 * c2612 + c132 * c2821
+                    + c134 * c2877 + c2751 * c2900 + c2758 * c2918 + c132 * c3127
+                    + c134 * c3183 + c3057 * c3206 + c3064 * c3224 + c132 * c3433
+                    + c134 * c3489 + c3363 * c3512 + c3370 * c3530 + c132 * c3739
+                    + c134 * c3795 + c3669 * c3818 + c3676 * c3836 + c132 * c4045
+                    + c134 * c4101 + c3975 * c4124 + c3982 * c4142;
+                let c4251: T = T::constant(-0.1) + c319 * c381 + c322 * c433
+                    + c305 * c459 + c307 * c477 + c609 * c681 + c615 * c737 + c612 * c763
+                    + c618 * c781 + c913 * c986 + c920 * c1042 + c917 * c1068
+                    + c924 * c1086 + c1218 * c1291 + c1225 * c1347 + c1222 * c1373
+                    + c1229 * c1391 + c1523 * c1597 + c1530 * c1653 + c1527 * c1679
+                    + c1534 * c1697 + c1829 * c1903 + c1836 * c1959 + c1833 * c1985
+                    + c1840 * c2003 + c2135 * c2209 + c2142 * c2265 + c2139 * c2291
+                    + c2146 * c2309 + c2441 * c2515 + c2448 * c2571 + c2445 * c2597
+                    + c2452 * c2615 + c2747 * c2821 + c2754 * c2877 + c2751 * c2903
+                    + c2758 * c2921 + c3053 * c3127 + c3060 * c3183 + c3057 * c3209
+                    + c3064 * c3227 + c3359 * c3433 + c3366 * c3489 + c3363 * c3515
+                    + c3370 * c3533 + c3665 * c3739 + c3672 * c3795 + c3669 * c3821
+                    + c3676 * c3839 + c3971 * c4045 + c3978 * c4101 + c3975 * c4127
+                    + c3982 * c4145;
+                let c4255: T = c304 * c381 + c306 * c433 + c305 * c462 + c307 * c480
+                    + c610 * c681 + c616 * c737 + c612 * c766 + c618 * c784 + c914 * c986
+                    + c921 * c1042 + c917 * c1071 + c924 * c1089 + c1219 * c1291
+                    + c1226 * c1347 + c1222 * c1376 + c1229 * c1394 + c1524 * c1597
+                    + c1531 * c1653 + c1527 * c1682 + c1534 * c1700 + c1830 * c1903
+                    + c1837 * c1959 + c1833 * c1988 + c1840 * c2006 + c2136 * c2209
+                    + c2143 * c2265 + c2139 * c2294 + c2146 * c2312 + c2442 * c2515
+                    + c2449 * c2571 + c2445 * c2600 + c2452 * c2618 + c2748 * c2821
+                    + c2755 * c2877 + c2751 * c2906 + c2758 * c2924 + c3054 * c3127
+                    + c3061 * c3183 + c3057 * c3212 + c3064 * c3230 + c3360 * c3433
+                    + c3367 * c3489 + c3363 * c3518 + c3370 * c3536 + c3666 * c3739
+                    + c3673 * c3795 + c3669 * c3824 + c3676 * c3842 + c3972 * c4045
+                    + c3979 * c4101 + c3975 * c4130 + c3982 * c4148;
+                let c4259: T = T::constant(0.30000000000000004) + c305 * c381
+                    + c307 * c433 + c305 * (c305 * c312 + c307 * c313)
+                    + c307 * (c305 * c313 + c307 * c314) + c612 * c681 + c618 * c737
+                    + c612 * (c602 * c612 + c603 * c618)
+                    + c618 * (c603 * c612 + c604 * c618) + c917 * c986 + c924 * c1042
+                    + c917 * (c906 * c917 + c907 * c924)
+                    + c924 * (c907 * c917 + c908 * c924) + c1222 * c1291 + c1229 * c1347
+                    + c1222 * (c1211 * c1222 + c1212 * c1229)
+                    + c1229 * (c1212 * c1222 + c1213 * c1229) + c1527 * c1597
+                    + c1534 * c1653 + c1527 * (c1516 * c1527 + c1517 * c1534)
+                    + c1534 * (c1517 * c1527 + c1518 * c1534) + c1833 * c1903
+                    + c1840 * c1959 + c1833 * (c1822 * c1833 + c1823 * c1840)
+                    + c1840 * (c1823 * c1833 + c1824 * c1840) + c2139 * c2209
+                    + c2146 * c2265 + c2139 * (c2128 * c2139 + c2129 * c2146)
+                    + c2146 * (c2129 * c2139 + c2130 * c2146) + c2445 * c2515
+                    + c2452 * c2571 + c2445 * (c2434 * c2445 + c2435 * c2452)
+                    + c2452 * (c2435 * c2445 + c2436 * c2452) + c2751 * c2821
+                    + c2758 * c2877 + c2751 * (c2740 * c2751 + c2741 * c2758)
+                    + c2758 * (c2741 * c2751 + c2742 * c2758) + c3057 * c3127
+                    + c3064 * c3183 + c3057 * (c3046 * c3057 + c3047 * c3064)
+                    + c3064 * (c3047 * c3057 + c3048 * c3064) + c3363 * c3433
+                    + c3370 * c3489 + c3363 * (c3352 * c3363 + c3353 * c3370)
+                    + c3370 * (c3353 * c3363 + c3354 * c3370) + c3669 * c3739
+                    + c3676 * c3795 + c3669 * (c3658 * c3669 + c3659 * c3676)
+                    + c3676 * (c3659 * c3669 + c3660 * c3676) + c3975 * c4045
+                    + c3982 * c4101 + c3975 * (c3964 * c3975 + c3965 * c3982)
+                    + c3982 * (c3965 * c3975 + c3966 * c3982);
+                qp.h[0][0] = c4159;
+                qp.h[1][0] = c4167;
+                qp.h[0][1] = c4167;
+                qp.h[1][1] = c4171;
+                qp.h[2][0] = c4179;
+                qp.h[0][2] = c4179;
+                qp.h[2][1] = c4183;
+                qp.h[1][2] = c4183;
+                qp.h[2][2] = c4187;
+                qp.h[3][0] = c4195;
+                qp.h[0][3] = c4195;
+                qp.h[3][1] = c4199;
+                qp.h[1][3] = c4199;
+                qp.h[3][2] = c4203;
+                qp.h[2][3] = c4203;
+                qp.h[3][3] = c4207;
+                qp.h[4][0] = c4215;
+                qp.h[0][4] = c4215;
+                qp.h[4][1] = c4219;
+                qp.h[1][4] = c4219;
+                qp.h[4][2] = c4223;
+                qp.h[2][4] = c4223;
+                qp.h[4][3] = c4227;
+                qp.h[3][4] = c4227;
+                qp.h[4][4] = c4231;
+                qp.h[5][0] = c4239;
+                qp.h[0][5] = c4239;
+                qp.h[5][1] = c4243;
+                qp.h[1][5] = c4243;
+                qp.h[5][2] = c4247;
+                qp.h[2][5] = c4247;
+                qp.h[5][3] = c4251;
+                qp.h[3][5] = c4251;
+                qp.h[5][4] = c4255;
+                qp.h[4][5] = c4255;
+                qp.h[5][5] = c4259;
+                qp.g[0] = c4155;
+                qp.g[1] = c4163;
+                qp.g[2] = c4175;
+                qp.g[3] = c4191;
+                qp.g[4] = c4211;
+                qp.g[5] = c4235;
+            }
+        }
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+            reference: &ObstacleUnicycleReference<T>,
+            params: &ObstacleUnicycleParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 2usize] = [T::constant(0.0), T::constant(-1.5)];
+            let hi: [T; 2usize] = [T::constant(1.0), T::constant(1.5)];
+            for j in 0..3usize {
+                for i in 0..2usize {
+                    qp.lb[j * 2usize + i] = lo[i];
+                    qp.ub[j * 2usize + i] = hi[i];
+                }
+            }
+        }
+        fn increment_limits(params: &ObstacleUnicycleParams<T>) -> [(T, T); 2usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 2usize], [T; 2usize]) = (
+                [
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                ],
+                [
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                ],
+            );
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
+        }
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 2usize]; 3usize],
+            state: &ObstacleUnicycleState<T>,
+            reference: &ObstacleUnicycleReference<T>,
+            params: &ObstacleUnicycleParams<T>,
+        ) -> Result<(T, [[T; 2usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..15usize {
+                let (next, jac) = ObstacleUnicycle::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(2usize)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = ObstacleUnicycle::observe(&next, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(5.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(5.0) * e * e;
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+                for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
+                    let (value, grad) = ObstacleUnicycle::penalty0_gradient(
+                        &next,
+                        &p,
+                        &e,
+                    );
+                    cost += value;
+                    for i in 0..2usize {
+                        g[i] += grad[i];
+                    }
+                }
+                finite_model = finite_model & finite(&g);
+                self.pen0_g[k] = g;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            for k in (0..15usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+                dy[0usize]
+                    += T::constant(10.0) * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += T::constant(10.0) * (obs[1usize] - reference.track[k][1usize]);
+                let c: [[T; 3usize]; 2usize] = [
+                    [T::constant(1.0), T::constant(0.0), T::constant(0.0)],
+                    [T::constant(0.0), T::constant(1.0), T::constant(0.0)],
+                ];
+                for o in 0..2usize {
+                    for i in 0..3usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                for (i, s) in [0usize, 1usize].iter().enumerate() {
+                    lambda[*s] += self.pen0_g[k][i];
+                }
+                let b: [[T; 2usize]; 3usize] = [
+                    [self.jac[k][2usize], self.jac[k][3usize]],
+                    [self.jac[k][4usize], self.jac[k][5usize]],
+                    [T::constant(0.0), T::constant(0.1)],
+                ];
+                let m = k.min(2usize);
+                for i in 0..2usize {
+                    for r in 0..3usize {
+                        grad[m * 2usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 3usize]; 3usize] = [
+                    [T::constant(1.0), T::constant(0.0), self.jac[k][0usize]],
+                    [T::constant(0.0), T::constant(1.0), self.jac[k][1usize]],
+                    [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..3usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 2usize + 0usize]
+                    += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.1) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.1) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 2usize + 1usize]
+                    += T::constant(0.2) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.1) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.1) * (moves[j][1usize] - previous);
+                }
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok((
+                cost,
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    grad[j * 2usize + i]
+                })),
+            ))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 2usize]; 3usize],
+            state: &ObstacleUnicycleState<T>,
+            reference: &ObstacleUnicycleReference<T>,
+            params: &ObstacleUnicycleParams<T>,
+        ) -> (T, [[T; 3usize]; 15usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
+            for k in 0..15usize {
+                x = ObstacleUnicycle::step(&x, &moves[k.min(2usize)], &p);
+                states[k] = x;
+                let obs = ObstacleUnicycle::observed(&x, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(5.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(5.0) * e * e;
+                for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
+                    cost += ObstacleUnicycle::penalty0_value(&x, &p, &e);
+                }
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            (cost, states)
+        }
+        fn states(&self) -> [[T; 3usize]; 15usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl ObstacleUnicycle {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 7007usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 3453usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 1281usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = true;
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for ObstacleUnicycle<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private::Solver::new(
+                    ObstacleUnicycleKernels::default(),
+                ),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [ObstacleUnicycleInput<T>; 3usize] {
+            self.solver.moves().map(ObstacleUnicycleInput::from_array)
+        }
+        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        pub fn start_moves(&self) -> [ObstacleUnicycleInput<T>; 3usize] {
+            self.solver.start_moves().map(ObstacleUnicycleInput::from_array)
+        }
+        ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+        pub fn set_moves(&mut self, moves: &[ObstacleUnicycleInput<T>; 3usize]) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &ObstacleUnicycleState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &ObstacleUnicycleReference<T>,
+            params: &ObstacleUnicycleParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &ObstacleUnicycleState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &ObstacleUnicycleReference<T>,
+            params: &ObstacleUnicycleParams<T>,
+        ) -> T {
+            <ObstacleUnicycleKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                6usize,
+                0usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &ObstacleUnicycleState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &ObstacleUnicycleReference<T>,
+            params: &ObstacleUnicycleParams<T>,
+        ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
+            <ObstacleUnicycleKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                6usize,
+                0usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <ObstacleUnicycleKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                6usize,
+                0usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
                 state,
                 reference,
                 params,
-            )
-            .map(::mpc_runtime::__private::step)
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        ///Solves one step: runs up to 200 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &ObstacleUnicycleState<T>,
+            reference: &ObstacleUnicycleReference<T>,
+            params: &ObstacleUnicycleParams<T>,
+        ) -> Result<ObstacleUnicycleStep<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_sqp(
+                    &::mpc_runtime::__private::SqpSettings {
+                        max_iter: 200usize,
+                        tol: 0.000000001f64,
+                        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                    },
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private::step)
+        }
     }
-}
-#[allow(clippy::identity_op)]
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ::mpc_runtime::mpc::Controller<T>
-for ObstacleUnicycle<T> {
-    fn solve_flat(
-        &mut self,
-        a: &::mpc_runtime::mpc::Arguments<'_, T>,
-        decision: &mut [T],
-    ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
-        let lengths = [
-            (a.state.len(), 3usize),
-            (a.track.len(), 30usize),
-            (a.input_reference.len(), 2usize),
-            (a.previous_input.len(), 2usize),
-            (a.params.len(), 0usize),
-            (decision.len(), 6usize),
-        ];
-        if lengths.iter().any(|(got, want)| got != want) {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        let reference = ObstacleUnicycleReference {
-            track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
-                a.track[k * 2usize + c]
-            })),
-            input: ObstacleUnicycleInput::from_array(
-                ::core::array::from_fn(|i| a.input_reference[i]),
-            ),
-            previous_input: ObstacleUnicycleInput::from_array(
-                ::core::array::from_fn(|i| a.previous_input[i]),
-            ),
-        };
-        let state = ObstacleUnicycleState::from_array(
-            ::core::array::from_fn(|i| a.state[i]),
-        );
-        let mut params = ObstacleUnicycleParams::from_scalars(
-            ::core::array::from_fn(|i| a.params[i]),
-        );
-        if a.arrays.len() != 1usize {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        if !a.arrays[0usize].len().is_multiple_of(3usize) {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        params.obstacles.clear();
-        for e in a.arrays[0usize].chunks_exact(3usize) {
-            let entry = ObstacleUnicycleObstaclesEntry::from_array(
-                ::core::array::from_fn(|i| e[i]),
-            );
-            if params.obstacles.push(entry).is_err() {
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for ObstacleUnicycle<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 3usize),
+                (a.track.len(), 30usize),
+                (a.input_reference.len(), 2usize),
+                (a.previous_input.len(), 2usize),
+                (a.params.len(), 0usize),
+                (decision.len(), 6usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
                 return Err(::mpc_runtime::mpc::SolveError::Dimensions);
             }
-        }
-        let step = self.solve(&state, &reference, &params)?;
-        for (j, m) in step.moves.iter().enumerate() {
-            for (i, v) in m.to_array().iter().enumerate() {
-                decision[j * 2usize + i] = *v;
-            }
-        }
-        for (s, v) in step.slacks.iter().enumerate() {
-            decision[6usize + s] = *v;
-        }
-        Ok(::mpc_runtime::mpc::Outcome {
-            status: step.status,
-            iterations: step.iterations,
-            qp_iterations: step.qp_iterations,
-            kkt_residual: step.kkt_residual,
-            objective: step.objective,
-            step_length: step.step_length,
-        })
-    }
-    fn set_moves_flat(
-        &mut self,
-        moves: &[T],
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
-        if moves.len() != 6usize {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        self.solver
-            .set_start(
-                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
-                    moves[j * 2usize + i]
+            let reference = ObstacleUnicycleReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 2usize + c]
                 })),
+                input: ObstacleUnicycleInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: ObstacleUnicycleInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = ObstacleUnicycleState::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
             );
-        Ok(())
+            let mut params = ObstacleUnicycleParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if a.arrays.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            if !a.arrays[0usize].len().is_multiple_of(3usize) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            params.obstacles.clear();
+            for e in a.arrays[0usize].chunks_exact(3usize) {
+                let entry = ObstacleUnicycleObstaclesEntry::from_array(
+                    ::core::array::from_fn(|i| e[i]),
+                );
+                if params.obstacles.push(entry).is_err() {
+                    return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+                }
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 2usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[6usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 6usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 2usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn reset(&mut self) {
+            ObstacleUnicycle::reset(self)
+        }
     }
-    fn reset(&mut self) {
-        ObstacleUnicycle::reset(self)
-    }
-}
+};
 
 /// A unicycle that tracks a path and keeps clear of up to four obstacles.
 ///
@@ -2187,99 +2209,30 @@ pub struct ObstacleUnicycleExact<T = f64> {
 ///The states of [`ObstacleUnicycleExact`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ObstacleUnicycleExactState<S = f64> {
-    #[allow(missing_docs)]
+    ///State `x`.
     pub x: S,
-    #[allow(missing_docs)]
+    ///State `y`.
     pub y: S,
-    #[allow(missing_docs)]
+    ///State `theta`.
     pub theta: S,
-}
-impl<S: Copy> ObstacleUnicycleExactState<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 3usize] {
-        [self.x, self.y, self.theta]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 3usize]) -> Self {
-        Self {
-            x: values[0usize],
-            y: values[1usize],
-            theta: values[2usize],
-        }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize> for ObstacleUnicycleExactState<S> {
-    fn to_array(&self) -> [S; 3usize] {
-        ObstacleUnicycleExactState::to_array(self)
-    }
-    fn from_array(values: [S; 3usize]) -> Self {
-        ObstacleUnicycleExactState::from_array(values)
-    }
 }
 ///The inputs of [`ObstacleUnicycleExact`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ObstacleUnicycleExactInput<S = f64> {
-    #[allow(missing_docs)]
+    ///Input `v`.
     pub v: S,
-    #[allow(missing_docs)]
+    ///Input `w`.
     pub w: S,
-}
-impl<S: Copy> ObstacleUnicycleExactInput<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 2usize] {
-        [self.v, self.w]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 2usize]) -> Self {
-        Self {
-            v: values[0usize],
-            w: values[1usize],
-        }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for ObstacleUnicycleExactInput<S> {
-    fn to_array(&self) -> [S; 2usize] {
-        ObstacleUnicycleExactInput::to_array(self)
-    }
-    fn from_array(values: [S; 2usize]) -> Self {
-        ObstacleUnicycleExactInput::from_array(values)
-    }
 }
 ///One entry of [`ObstacleUnicycleExact`]'s run-time array `obstacles`.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ObstacleUnicycleExactObstaclesEntry<S = f64> {
-    #[allow(missing_docs)]
+    ///Field `ox`.
     pub ox: S,
-    #[allow(missing_docs)]
+    ///Field `oy`.
     pub oy: S,
-    #[allow(missing_docs)]
+    ///Field `radius`.
     pub radius: S,
-}
-impl<S: Copy> ObstacleUnicycleExactObstaclesEntry<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 3usize] {
-        [self.ox, self.oy, self.radius]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 3usize]) -> Self {
-        Self {
-            ox: values[0usize],
-            oy: values[1usize],
-            radius: values[2usize],
-        }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize>
-for ObstacleUnicycleExactObstaclesEntry<S> {
-    fn to_array(&self) -> [S; 3usize] {
-        ObstacleUnicycleExactObstaclesEntry::to_array(self)
-    }
-    fn from_array(values: [S; 3usize]) -> Self {
-        ObstacleUnicycleExactObstaclesEntry::from_array(values)
-    }
 }
 ///The run-time parameters of [`ObstacleUnicycleExact`], given at each solve.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -2289,37 +2242,6 @@ pub struct ObstacleUnicycleExactParams<S = f64> {
         ObstacleUnicycleExactObstaclesEntry<S>,
         4usize,
     >,
-}
-impl<S: Copy + Default> Default for ObstacleUnicycleExactParams<S> {
-    fn default() -> Self {
-        Self {
-            obstacles: Default::default(),
-        }
-    }
-}
-impl<S: Copy> ObstacleUnicycleExactParams<S> {
-    /// The scalar parameters in declaration order.
-    pub fn scalars(&self) -> [S; 0usize] {
-        []
-    }
-}
-impl<S: Copy + Default> ObstacleUnicycleExactParams<S> {
-    /// Parameters with these scalars (in declaration order) and empty arrays.
-    #[allow(unused_variables)]
-    pub fn from_scalars(values: [S; 0usize]) -> Self {
-        Self { ..Default::default() }
-    }
-}
-impl<S: ::mpc_runtime::Real> ObstacleUnicycleExactParams<S> {
-    /// Whether every scalar and every entry in use is finite.
-    pub fn is_finite(&self) -> bool {
-        self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
-            && self
-                .obstacles
-                .as_slice()
-                .iter()
-                .all(|e| e.to_array().iter().all(|v| ::mpc_runtime::Real::is_finite(*v)))
-    }
 }
 ///What [`ObstacleUnicycleExact`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..15`), over the columns `[x, y]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -2331,24 +2253,6 @@ pub struct ObstacleUnicycleExactReference<S = f64> {
     /// The input applied before this step: the increments' starting point.
     pub previous_input: ObstacleUnicycleExactInput<S>,
 }
-impl<S: Copy + Default> Default for ObstacleUnicycleExactReference<S> {
-    fn default() -> Self {
-        Self {
-            track: [[S::default(); 2usize]; 15usize],
-            input: Default::default(),
-            previous_input: Default::default(),
-        }
-    }
-}
-impl<S: Copy + Default> ObstacleUnicycleExactReference<S> {
-    /// The same reference row at every stage.
-    pub fn constant(row: [S; 2usize]) -> Self {
-        Self {
-            track: [row; 15usize],
-            ..Default::default()
-        }
-    }
-}
 ///The answer of [`ObstacleUnicycleExact::solve`].
 pub type ObstacleUnicycleExactStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
@@ -2357,446 +2261,6 @@ pub type ObstacleUnicycleExactStep<T = f64> = ::mpc_runtime::mpc::Step<
     3usize,
     0usize,
 >;
-impl ObstacleUnicycleExact {
-    /// Number of states.
-    pub const STATES: usize = 3usize;
-    /// Number of inputs.
-    pub const INPUTS: usize = 2usize;
-    /// Number of scalar run-time parameters.
-    pub const PARAMS: usize = 0usize;
-    /// Prediction horizon `Np`.
-    pub const HORIZON: usize = 15usize;
-    /// Control moves `Nc` (the last one held to `Np`).
-    pub const MOVES: usize = 3usize;
-    /// Columns of the reference window.
-    pub const REFERENCE: usize = 2usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 0usize;
-    /// Slack variables (one per soft bound, side and stage).
-    pub const SLACKS: usize = 0usize;
-    /// Variables of the condensed QP: the moves, then the slacks.
-    pub const QP_VARIABLES: usize = 6usize;
-    /// General rows of the condensed QP: the soft rows, then the increment rows.
-    pub const QP_ROWS: usize = 0usize;
-    ///Penalty 0 at a state (and an entry of its array): its value, its gradient in its arguments `(x, y)` and their Hessian (packed lower triangle).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn penalty0<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        p: &[S; 0usize],
-        e: &[S; 3usize],
-    ) -> (S, [S; 2usize], [S; 3usize]) {
-        let t98: S = x[0] - e[0];
-        let t100: S = x[1] - e[1];
-        let t106: S = ::mpc_runtime::Scalar::sqrt(
-            t98 * t98 + t100 * t100 + S::constant(0.0001),
-        );
-        let t107: S = t106 - e[2];
-        let t110: S = ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t107 * t107);
-        let t111: S = t107 + t110;
-        let t116: S = S::constant(0.01) + t111 * t111 * S::constant(0.25);
-        let t116_inv: S = S::constant(1.0) / t116;
-        let t117: S = S::constant(0.5) * t116_inv;
-        let t255: S = S::constant(2.0) * t98;
-        let t256: S = S::constant(2.0) * t106;
-        let t256_inv: S = S::constant(1.0) / t256;
-        let t258: S = S::constant(2.0) * t107;
-        let t260: S = S::constant(2.0) * t110;
-        let t260_inv: S = S::constant(1.0) / t260;
-        let t263: S = S::constant(2.0) * t111;
-        let t269: S = S::constant(2.0) * t100;
-        let t484: S = t256_inv;
-        let t486: S = t258 * t484 * t260_inv;
-        let t487: S = t484 + t486;
-        let t489: S = S::constant(0.25) * (t263 * t487);
-        let t492: S = -(t117 * t489) * t116_inv;
-        let t536: S = t484 * (S::constant(2.0) * t484);
-        let t538: S = -t536 * t256_inv;
-        let t549: S = t489 * t492;
-        let t554: S = (-(t549
-            + t117
-                * (S::constant(0.25)
-                    * (t487 * (S::constant(2.0) * t487)
-                        + t263
-                            * (t538
-                                + (t536 + t258 * t538 - t486 * (S::constant(2.0) * t486))
-                                    * t260_inv)))) - t549) * t116_inv;
-        let t555: S = t255 * t492;
-        let t556: S = t269 * t492;
-        let t559: S = S::constant(2.0) * t492;
-        let t560: S = t554 * (t255 * t255) + t559;
-        let t607: S = t554 * (t255 * t269);
-        let t610: S = t559 + t554 * (t269 * t269);
-        (t117, [t555, t556], [t560, t607, t610])
-    }
-    ///Penalty 0's value alone (what the objective sums).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn penalty0_value<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        p: &[S; 0usize],
-        e: &[S; 3usize],
-    ) -> S {
-        let t98: S = x[0] - e[0];
-        let t100: S = x[1] - e[1];
-        let t107: S = ::mpc_runtime::Scalar::sqrt(
-            t98 * t98 + t100 * t100 + S::constant(0.0001),
-        ) - e[2];
-        let t111: S = t107
-            + ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t107 * t107);
-        let t117: S = S::constant(0.5)
-            / (S::constant(0.01) + t111 * t111 * S::constant(0.25));
-        t117
-    }
-    ///Penalty 0's value and gradient (what the objective's gradient sums), without its Hessian.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn penalty0_gradient<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        p: &[S; 0usize],
-        e: &[S; 3usize],
-    ) -> (S, [S; 2usize]) {
-        let t98: S = x[0] - e[0];
-        let t100: S = x[1] - e[1];
-        let t106: S = ::mpc_runtime::Scalar::sqrt(
-            t98 * t98 + t100 * t100 + S::constant(0.0001),
-        );
-        let t107: S = t106 - e[2];
-        let t110: S = ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t107 * t107);
-        let t111: S = t107 + t110;
-        let t116: S = S::constant(0.01) + t111 * t111 * S::constant(0.25);
-        let t116_inv: S = S::constant(1.0) / t116;
-        let t117: S = S::constant(0.5) * t116_inv;
-        let t484: S = S::constant(1.0) / (S::constant(2.0) * t106);
-        let t492: S = -(t117
-            * (S::constant(0.25)
-                * (S::constant(2.0) * t111
-                    * (t484
-                        + S::constant(2.0) * t107 * t484 / (S::constant(2.0) * t110)))))
-            * t116_inv;
-        let t555: S = S::constant(2.0) * t98 * t492;
-        let t556: S = S::constant(2.0) * t100 * t492;
-        (t117, [t555, t556])
-    }
-    ///The declared continuous dynamics: `x' = f(x, u, p)`.
-    #[allow(unused_variables, clippy::all)]
-    pub fn dynamics<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        u: &[S; 2usize],
-        p: &[S; 0usize],
-    ) -> [S; 3usize] {
-        let t2: S = x[2];
-        let t3: S = u[0];
-        let t4: S = u[1];
-        let t6: S = t3 * ::mpc_runtime::Scalar::cos(t2);
-        let t8: S = t3 * ::mpc_runtime::Scalar::sin(t2);
-        [t6, t8, t4]
-    }
-    /// The discrete model over one sample: the declared dynamics, discretised.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn step<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        u: &[S; 2usize],
-        p: &[S; 0usize],
-    ) -> [S; 3usize] {
-        let t2: S = x[2];
-        let t3: S = u[0];
-        let t4: S = u[1];
-        let t14: S = t4 * S::constant(0.025);
-        let t15: S = t2 + t14;
-        let t17: S = t3 * ::mpc_runtime::Scalar::cos(t15);
-        let t19: S = t3 * ::mpc_runtime::Scalar::sin(t15);
-        let t29: S = t4 * S::constant(0.05);
-        let t30: S = t2 + t29;
-        let t53: S = S::constant(0.008333333333333333)
-            * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
-        let t54: S = t2 + t53;
-        let t63: S = t14 + t54;
-        let t65: S = t3 * ::mpc_runtime::Scalar::cos(t63);
-        let t67: S = t3 * ::mpc_runtime::Scalar::sin(t63);
-        let t76: S = t29 + t54;
-        let t86: S = x[0]
-            + (t3 * ::mpc_runtime::Scalar::cos(t30)
-                + (t3 * ::mpc_runtime::Scalar::cos(t2) + (t17 + t17) * S::constant(2.0)))
-                * S::constant(0.008333333333333333)
-            + S::constant(0.008333333333333333)
-                * (t3 * ::mpc_runtime::Scalar::cos(t76)
-                    + (t3 * ::mpc_runtime::Scalar::cos(t54)
-                        + S::constant(2.0) * (t65 + t65)));
-        let t92: S = x[1]
-            + S::constant(0.008333333333333333)
-                * (t3 * ::mpc_runtime::Scalar::sin(t30)
-                    + (t3 * ::mpc_runtime::Scalar::sin(t2)
-                        + S::constant(2.0) * (t19 + t19)))
-            + S::constant(0.008333333333333333)
-                * (t3 * ::mpc_runtime::Scalar::sin(t76)
-                    + (t3 * ::mpc_runtime::Scalar::sin(t54)
-                        + S::constant(2.0) * (t67 + t67)));
-        let t93: S = t53 + t54;
-        [t86, t92, t93]
-    }
-    /// The declared outputs.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn outputs<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        p: &[S; 0usize],
-    ) -> [S; 0usize] {
-        []
-    }
-    ///The step and its Jacobian's 6 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing), then the 10 non-constant entries of its Hessians in `(x, u)` (for the exact Hessian: state by state, packed lower triangles).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn linearize<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        u: &[S; 2usize],
-        p: &[S; 0usize],
-    ) -> ([S; 3usize], [S; 16usize]) {
-        let t2: S = x[2];
-        let t3: S = u[0];
-        let t4: S = u[1];
-        let t5: S = ::mpc_runtime::Scalar::cos(t2);
-        let t7: S = ::mpc_runtime::Scalar::sin(t2);
-        let t14: S = t4 * S::constant(0.025);
-        let t15: S = t2 + t14;
-        let t16: S = ::mpc_runtime::Scalar::cos(t15);
-        let t17: S = t3 * t16;
-        let t18: S = ::mpc_runtime::Scalar::sin(t15);
-        let t19: S = t3 * t18;
-        let t29: S = t4 * S::constant(0.05);
-        let t30: S = t2 + t29;
-        let t31: S = ::mpc_runtime::Scalar::cos(t30);
-        let t33: S = ::mpc_runtime::Scalar::sin(t30);
-        let t41: S = (t3 * t31 + (t3 * t5 + (t17 + t17) * S::constant(2.0)))
-            * S::constant(0.008333333333333333);
-        let t53: S = S::constant(0.008333333333333333)
-            * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
-        let t54: S = t2 + t53;
-        let t55: S = ::mpc_runtime::Scalar::cos(t54);
-        let t57: S = ::mpc_runtime::Scalar::sin(t54);
-        let t63: S = t14 + t54;
-        let t64: S = ::mpc_runtime::Scalar::cos(t63);
-        let t65: S = t3 * t64;
-        let t66: S = ::mpc_runtime::Scalar::sin(t63);
-        let t67: S = t3 * t66;
-        let t76: S = t29 + t54;
-        let t77: S = ::mpc_runtime::Scalar::cos(t76);
-        let t79: S = ::mpc_runtime::Scalar::sin(t76);
-        let t85: S = S::constant(0.008333333333333333)
-            * (t3 * t77 + (t3 * t55 + S::constant(2.0) * (t65 + t65)));
-        let t86: S = x[0] + t41 + t85;
-        let t92: S = x[1]
-            + S::constant(0.008333333333333333)
-                * (t3 * t33 + (t3 * t7 + S::constant(2.0) * (t19 + t19)))
-            + S::constant(0.008333333333333333)
-                * (t3 * t79 + (t3 * t57 + S::constant(2.0) * (t67 + t67)));
-        let t93: S = t53 + t54;
-        let t123: S = -t18;
-        let t124: S = t3 * t123;
-        let t127: S = -t33;
-        let t134: S = -t57;
-        let t139: S = -t66;
-        let t140: S = t3 * t139;
-        let t147: S = -t79;
-        let t154: S = S::constant(0.008333333333333333)
-            * (t3 * t127 + (t3 * -t7 + S::constant(2.0) * (t124 + t124)))
-            + S::constant(0.008333333333333333)
-                * (t3 * t147 + (t3 * t134 + S::constant(2.0) * (t140 + t140)));
-        let t155: S = t41 + t85;
-        let t158: S = S::constant(0.025) * t16;
-        let t189: S = S::constant(0.008333333333333333)
-            * (t31 + (t5 + S::constant(2.0) * (t16 + t16)))
-            + S::constant(0.008333333333333333)
-                * (t77 + (t55 + S::constant(2.0) * (t64 + t64)));
-        let t195: S = S::constant(0.008333333333333333)
-            * (t33 + (t7 + S::constant(2.0) * (t18 + t18)))
-            + S::constant(0.008333333333333333)
-                * (t79 + (t57 + S::constant(2.0) * (t66 + t66)));
-        let t196: S = S::constant(0.025) * t123;
-        let t197: S = t3 * t196;
-        let t198: S = t3 * t158;
-        let t203: S = S::constant(0.05) * t127;
-        let t205: S = S::constant(0.05) * t31;
-        let t217: S = S::constant(0.05) * t134;
-        let t219: S = S::constant(0.05) * t55;
-        let t226: S = t139 * S::constant(0.07500000000000001);
-        let t227: S = t3 * t226;
-        let t228: S = t64 * S::constant(0.07500000000000001);
-        let t229: S = t3 * t228;
-        let t239: S = t147 * S::constant(0.1);
-        let t241: S = t77 * S::constant(0.1);
-        let t248: S = S::constant(0.008333333333333333)
-            * (t3 * t203 + S::constant(2.0) * (t197 + t197))
-            + S::constant(0.008333333333333333)
-                * (t3 * t239 + (t3 * t217 + S::constant(2.0) * (t227 + t227)));
-        let t254: S = S::constant(0.008333333333333333)
-            * (t3 * t205 + S::constant(2.0) * (t198 + t198))
-            + S::constant(0.008333333333333333)
-                * (t3 * t241 + (t3 * t219 + S::constant(2.0) * (t229 + t229)));
-        let t282: S = -t16;
-        let t283: S = t3 * t282;
-        let t286: S = -t31;
-        let t293: S = -t55;
-        let t297: S = -t64;
-        let t298: S = t3 * t297;
-        let t303: S = -t77;
-        let t310: S = S::constant(0.008333333333333333)
-            * (t3 * t286 + (t3 * -t5 + S::constant(2.0) * (t283 + t283)))
-            + S::constant(0.008333333333333333)
-                * (t3 * t303 + (t3 * t293 + S::constant(2.0) * (t298 + t298)));
-        let t329: S = S::constant(0.008333333333333333)
-            * (S::constant(2.0) * (t123 - t18) - t7 - t33)
-            + S::constant(0.008333333333333333)
-                * (S::constant(2.0) * (t139 - t66) - t57 - t79);
-        let t391: S = S::constant(0.008333333333333333)
-            * (t203 + S::constant(2.0) * (t196 + t196))
-            + S::constant(0.008333333333333333)
-                * (t239 + (t217 + S::constant(2.0) * (t226 + t226)));
-        let t393: S = t3 * (S::constant(0.025) * t282);
-        let t407: S = t3 * (S::constant(0.07500000000000001) * t297);
-        let t419: S = S::constant(0.008333333333333333)
-            * (t3 * (S::constant(0.05) * t286) + S::constant(2.0) * (t393 + t393))
-            + S::constant(0.008333333333333333)
-                * (t3 * (S::constant(0.1) * t303)
-                    + (t3 * (S::constant(0.05) * t293)
-                        + S::constant(2.0) * (t407 + t407)));
-        let t425: S = S::constant(0.008333333333333333)
-            * (t205 + S::constant(2.0) * (t158 + t158))
-            + S::constant(0.008333333333333333)
-                * (t241 + (t219 + S::constant(2.0) * (t228 + t228)));
-        let t427: S = t3 * (S::constant(0.025) * -t158);
-        let t428: S = t3 * (t123 * S::constant(0.0006250000000000001));
-        let t455: S = t3 * (S::constant(0.07500000000000001) * -t228);
-        let t458: S = t3 * (t139 * S::constant(0.0056250000000000015));
-        let t477: S = S::constant(0.008333333333333333)
-            * (t3 * (S::constant(0.05) * -t205) + S::constant(2.0) * (t427 + t427))
-            + S::constant(0.008333333333333333)
-                * (t3 * (S::constant(0.1) * -t241)
-                    + (t3 * (S::constant(0.05) * -t219)
-                        + S::constant(2.0) * (t455 + t455)));
-        let t483: S = S::constant(0.008333333333333333)
-            * (t3 * (t127 * S::constant(0.0025000000000000005))
-                + S::constant(2.0) * (t428 + t428))
-            + S::constant(0.008333333333333333)
-                * (t3 * (t147 * S::constant(0.010000000000000002))
-                    + (t3 * (t134 * S::constant(0.0025000000000000005))
-                        + S::constant(2.0) * (t458 + t458)));
-        (
-            [t86, t92, t93],
-            [
-                t154,
-                t155,
-                t189,
-                t248,
-                t195,
-                t254,
-                t310,
-                t329,
-                t419,
-                t391,
-                t477,
-                t154,
-                t189,
-                t248,
-                t425,
-                t483,
-            ],
-        )
-    }
-    ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn observe<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        p: &[S; 0usize],
-    ) -> ([S; 2usize], [S; 0usize]) {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        ([t0, t1], [])
-    }
-    /// The observed quantities alone (what the objective needs).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn observed<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        p: &[S; 0usize],
-    ) -> [S; 2usize] {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        [t0, t1]
-    }
-}
-impl<T> ::mpc_runtime::mpc::Model for ObstacleUnicycleExact<T> {
-    const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
-        name: "ObstacleUnicycleExact",
-        states: &["x", "y", "theta"],
-        inputs: &["v", "w"],
-        params: &[],
-        outputs: &[],
-        prediction: 15usize,
-        control: 3usize,
-        reference: &[
-            ::mpc_runtime::mpc::Quantity::State(0usize),
-            ::mpc_runtime::mpc::Quantity::State(1usize),
-        ],
-        track: &[
-            (::mpc_runtime::mpc::Quantity::State(0usize), 5f64),
-            (::mpc_runtime::mpc::Quantity::State(1usize), 5f64),
-        ],
-        terminal: &[],
-        input_weight: &[0.1f64, 0.1f64],
-        input_rate_weight: &[0.05f64, 0.05f64],
-        bounds: &[
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
-                lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
-                upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
-                soft: None,
-            },
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
-                lower: ::mpc_runtime::mpc::Limit::Constant(-1.5f64),
-                upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
-                soft: None,
-            },
-        ],
-        penalties: &[Some(0usize)],
-        arrays: &[("obstacles", 4usize, &["ox", "oy", "radius"])],
-        mode: ::mpc_runtime::mpc::Mode::Sqp {
-            max_iter: 200usize,
-            tol: 0.000000001f64,
-        },
-        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
-    };
-    fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
-        let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
-        let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
-        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-        next.copy_from_slice(&ObstacleUnicycleExact::step(&x, &u, &p));
-    }
-    fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
-        let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-        y.copy_from_slice(&ObstacleUnicycleExact::outputs(&x, &p));
-    }
-    #[allow(unused_variables)]
-    fn penalty<S: ::mpc_runtime::Scalar>(j: usize, x: &[S], p: &[S], entry: &[S]) -> S {
-        let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-        match j {
-            0usize => {
-                ObstacleUnicycleExact::penalty0(
-                        &x,
-                        &p,
-                        &::core::array::from_fn::<S, 3usize, _>(|i| entry[i]),
-                    )
-                    .0
-            }
-            _ => panic!("penalty {j} of {}", 1usize),
-        }
-    }
-}
 ///The kernels of [`ObstacleUnicycleExact`]'s problem and their workspace.
 #[derive(Clone, Debug)]
 struct ObstacleUnicycleExactKernels<T> {
@@ -2811,539 +2275,754 @@ struct ObstacleUnicycleExactKernels<T> {
     gsum: [T; 6usize],
     curv: [[T; 21usize]; 3usize],
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-for ObstacleUnicycleExactKernels<T> {
-    fn default() -> Self {
-        Self {
-            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
-            jac: [[<T as ::mpc_runtime::Real>::ZERO; 16usize]; 15usize],
-            obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
-            pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-            pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-            sens: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 3usize],
-            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
-            gsum: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
-            curv: [[<T as ::mpc_runtime::Real>::ZERO; 21usize]; 3usize],
-        }
-    }
-}
 #[allow(clippy::all, unused_variables, unused_mut)]
-impl<
-    T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-> ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 6usize, 0usize>
-for ObstacleUnicycleExactKernels<T> {
-    type State = ObstacleUnicycleExactState<T>;
-    type Reference = ObstacleUnicycleExactReference<T>;
-    type Params = ObstacleUnicycleExactParams<T>;
-    type States = [[T; 3usize]; 15usize];
-    const LINEARIZATION_OPERATIONS: usize = ObstacleUnicycleExact::GENERATED_OPERATIONS;
-    const GRADIENT_OPERATIONS: usize = ObstacleUnicycleExact::GRADIENT_OPERATIONS;
-    const OBJECTIVE_OPERATIONS: usize = ObstacleUnicycleExact::OBJECTIVE_OPERATIONS;
-    const EXACT_HESSIAN: bool = true;
-    fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>) {}
-    fn check(
-        state: &ObstacleUnicycleExactState<T>,
-        reference: &ObstacleUnicycleExactReference<T>,
-        params: &ObstacleUnicycleExactParams<T>,
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
-        use ::mpc_runtime::mpc::{Argument, SolveError};
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
-        if !finite(&state.to_array()) {
-            return Err(SolveError::NonFinite(Argument::State));
+const _: () = {
+    impl<S: Copy> ObstacleUnicycleExactState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 3usize] {
+            [self.x, self.y, self.theta]
         }
-        if !reference.track.iter().all(|r| finite(r))
-            || !finite(&reference.input.to_array())
-        {
-            return Err(SolveError::NonFinite(Argument::Reference));
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 3usize]) -> Self {
+            Self {
+                x: values[0usize],
+                y: values[1usize],
+                theta: values[2usize],
+            }
         }
-        if !finite(&reference.previous_input.to_array()) {
-            return Err(SolveError::NonFinite(Argument::PreviousInput));
-        }
-        if !params.is_finite() {
-            return Err(SolveError::NonFinite(Argument::Params));
-        }
-        Ok(())
     }
-    #[inline(always)]
-    fn linearize(
-        &mut self,
-        moves: &[[T; 2usize]; 3usize],
-        state: &ObstacleUnicycleExactState<T>,
-        reference: &ObstacleUnicycleExactReference<T>,
-        params: &ObstacleUnicycleExactParams<T>,
-    ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize>
+    for ObstacleUnicycleExactState<S> {
+        fn to_array(&self) -> [S; 3usize] {
+            ObstacleUnicycleExactState::to_array(self)
+        }
+        fn from_array(values: [S; 3usize]) -> Self {
+            ObstacleUnicycleExactState::from_array(values)
+        }
+    }
+    impl<S: Copy> ObstacleUnicycleExactInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 2usize] {
+            [self.v, self.w]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 2usize]) -> Self {
+            Self {
+                v: values[0usize],
+                w: values[1usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize>
+    for ObstacleUnicycleExactInput<S> {
+        fn to_array(&self) -> [S; 2usize] {
+            ObstacleUnicycleExactInput::to_array(self)
+        }
+        fn from_array(values: [S; 2usize]) -> Self {
+            ObstacleUnicycleExactInput::from_array(values)
+        }
+    }
+    impl<S: Copy> ObstacleUnicycleExactObstaclesEntry<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 3usize] {
+            [self.ox, self.oy, self.radius]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 3usize]) -> Self {
+            Self {
+                ox: values[0usize],
+                oy: values[1usize],
+                radius: values[2usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize>
+    for ObstacleUnicycleExactObstaclesEntry<S> {
+        fn to_array(&self) -> [S; 3usize] {
+            ObstacleUnicycleExactObstaclesEntry::to_array(self)
+        }
+        fn from_array(values: [S; 3usize]) -> Self {
+            ObstacleUnicycleExactObstaclesEntry::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for ObstacleUnicycleExactParams<S> {
+        fn default() -> Self {
+            Self {
+                obstacles: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy> ObstacleUnicycleExactParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 0usize] {
+            []
+        }
+    }
+    impl<S: Copy + Default> ObstacleUnicycleExactParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 0usize]) -> Self {
+            Self { ..Default::default() }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> ObstacleUnicycleExactParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+                && self
+                    .obstacles
+                    .as_slice()
+                    .iter()
+                    .all(|e| {
+                        e.to_array().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+                    })
+        }
+    }
+    impl<S: Copy + Default> Default for ObstacleUnicycleExactReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 2usize]; 15usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> ObstacleUnicycleExactReference<S> {
+        /// The same reference row at every stage.
+        pub fn constant(row: [S; 2usize]) -> Self {
+            Self {
+                track: [row; 15usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl ObstacleUnicycleExact {
+        /// Number of states.
+        pub const STATES: usize = 3usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 2usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 15usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 3usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 2usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 0usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 0usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 6usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 0usize;
+        ///Penalty 0 at a state (and an entry of its array): its value, its gradient in its arguments `(x, y)` and their Hessian (packed lower triangle).
+        #[inline]
+        pub fn penalty0<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+            e: &[S; 3usize],
+        ) -> (S, [S; 2usize], [S; 3usize]) {
+            let t98: S = x[0] - e[0];
+            let t100: S = x[1] - e[1];
+            let t106: S = ::mpc_runtime::Scalar::sqrt(
+                t98 * t98 + t100 * t100 + S::constant(0.0001),
+            );
+            let t107: S = t106 - e[2];
+            let t110: S = ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t107 * t107);
+            let t111: S = t107 + t110;
+            let t116: S = S::constant(0.01) + t111 * t111 * S::constant(0.25);
+            let t116_inv: S = S::constant(1.0) / t116;
+            let t117: S = S::constant(0.5) * t116_inv;
+            let t255: S = S::constant(2.0) * t98;
+            let t256: S = S::constant(2.0) * t106;
+            let t256_inv: S = S::constant(1.0) / t256;
+            let t258: S = S::constant(2.0) * t107;
+            let t260: S = S::constant(2.0) * t110;
+            let t260_inv: S = S::constant(1.0) / t260;
+            let t263: S = S::constant(2.0) * t111;
+            let t269: S = S::constant(2.0) * t100;
+            let t484: S = t256_inv;
+            let t486: S = t258 * t484 * t260_inv;
+            let t487: S = t484 + t486;
+            let t489: S = S::constant(0.25) * (t263 * t487);
+            let t492: S = -(t117 * t489) * t116_inv;
+            let t536: S = t484 * (S::constant(2.0) * t484);
+            let t538: S = -t536 * t256_inv;
+            let t549: S = t489 * t492;
+            let t554: S = (-(t549
+                + t117
+                    * (S::constant(0.25)
+                        * (t487 * (S::constant(2.0) * t487)
+                            + t263
+                                * (t538
+                                    + (t536 + t258 * t538 - t486 * (S::constant(2.0) * t486))
+                                        * t260_inv)))) - t549) * t116_inv;
+            let t555: S = t255 * t492;
+            let t556: S = t269 * t492;
+            let t559: S = S::constant(2.0) * t492;
+            let t560: S = t554 * (t255 * t255) + t559;
+            let t607: S = t554 * (t255 * t269);
+            let t610: S = t559 + t554 * (t269 * t269);
+            (t117, [t555, t556], [t560, t607, t610])
+        }
+        ///Penalty 0's value alone (what the objective sums).
+        #[inline]
+        pub fn penalty0_value<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+            e: &[S; 3usize],
+        ) -> S {
+            let t98: S = x[0] - e[0];
+            let t100: S = x[1] - e[1];
+            let t107: S = ::mpc_runtime::Scalar::sqrt(
+                t98 * t98 + t100 * t100 + S::constant(0.0001),
+            ) - e[2];
+            let t111: S = t107
+                + ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t107 * t107);
+            let t117: S = S::constant(0.5)
+                / (S::constant(0.01) + t111 * t111 * S::constant(0.25));
+            t117
+        }
+        ///Penalty 0's value and gradient (what the objective's gradient sums), without its Hessian.
+        #[inline]
+        pub fn penalty0_gradient<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+            e: &[S; 3usize],
+        ) -> (S, [S; 2usize]) {
+            let t98: S = x[0] - e[0];
+            let t100: S = x[1] - e[1];
+            let t106: S = ::mpc_runtime::Scalar::sqrt(
+                t98 * t98 + t100 * t100 + S::constant(0.0001),
+            );
+            let t107: S = t106 - e[2];
+            let t110: S = ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t107 * t107);
+            let t111: S = t107 + t110;
+            let t116: S = S::constant(0.01) + t111 * t111 * S::constant(0.25);
+            let t116_inv: S = S::constant(1.0) / t116;
+            let t117: S = S::constant(0.5) * t116_inv;
+            let t484: S = S::constant(1.0) / (S::constant(2.0) * t106);
+            let t492: S = -(t117
+                * (S::constant(0.25)
+                    * (S::constant(2.0) * t111
+                        * (t484
+                            + S::constant(2.0) * t107 * t484
+                                / (S::constant(2.0) * t110))))) * t116_inv;
+            let t555: S = S::constant(2.0) * t98 * t492;
+            let t556: S = S::constant(2.0) * t100 * t492;
+            (t117, [t555, t556])
+        }
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t6: S = t3 * ::mpc_runtime::Scalar::cos(t2);
+            let t8: S = t3 * ::mpc_runtime::Scalar::sin(t2);
+            [t6, t8, t4]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t14: S = t4 * S::constant(0.025);
+            let t15: S = t2 + t14;
+            let t17: S = t3 * ::mpc_runtime::Scalar::cos(t15);
+            let t19: S = t3 * ::mpc_runtime::Scalar::sin(t15);
+            let t29: S = t4 * S::constant(0.05);
+            let t30: S = t2 + t29;
+            let t53: S = S::constant(0.008333333333333333)
+                * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
+            let t54: S = t2 + t53;
+            let t63: S = t14 + t54;
+            let t65: S = t3 * ::mpc_runtime::Scalar::cos(t63);
+            let t67: S = t3 * ::mpc_runtime::Scalar::sin(t63);
+            let t76: S = t29 + t54;
+            let t86: S = x[0]
+                + (t3 * ::mpc_runtime::Scalar::cos(t30)
+                    + (t3 * ::mpc_runtime::Scalar::cos(t2)
+                        + (t17 + t17) * S::constant(2.0)))
+                    * S::constant(0.008333333333333333)
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::cos(t76)
+                        + (t3 * ::mpc_runtime::Scalar::cos(t54)
+                            + S::constant(2.0) * (t65 + t65)));
+            let t92: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::sin(t30)
+                        + (t3 * ::mpc_runtime::Scalar::sin(t2)
+                            + S::constant(2.0) * (t19 + t19)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::sin(t76)
+                        + (t3 * ::mpc_runtime::Scalar::sin(t54)
+                            + S::constant(2.0) * (t67 + t67)));
+            let t93: S = t53 + t54;
+            [t86, t92, t93]
+        }
+        /// The declared outputs.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+        ) -> [S; 0usize] {
+            []
+        }
+        ///The step and its Jacobian's 6 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing), then the 10 non-constant entries of its Hessians in `(x, u)` (for the exact Hessian: state by state, packed lower triangles).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> ([S; 3usize], [S; 16usize]) {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t5: S = ::mpc_runtime::Scalar::cos(t2);
+            let t7: S = ::mpc_runtime::Scalar::sin(t2);
+            let t14: S = t4 * S::constant(0.025);
+            let t15: S = t2 + t14;
+            let t16: S = ::mpc_runtime::Scalar::cos(t15);
+            let t17: S = t3 * t16;
+            let t18: S = ::mpc_runtime::Scalar::sin(t15);
+            let t19: S = t3 * t18;
+            let t29: S = t4 * S::constant(0.05);
+            let t30: S = t2 + t29;
+            let t31: S = ::mpc_runtime::Scalar::cos(t30);
+            let t33: S = ::mpc_runtime::Scalar::sin(t30);
+            let t41: S = (t3 * t31 + (t3 * t5 + (t17 + t17) * S::constant(2.0)))
+                * S::constant(0.008333333333333333);
+            let t53: S = S::constant(0.008333333333333333)
+                * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
+            let t54: S = t2 + t53;
+            let t55: S = ::mpc_runtime::Scalar::cos(t54);
+            let t57: S = ::mpc_runtime::Scalar::sin(t54);
+            let t63: S = t14 + t54;
+            let t64: S = ::mpc_runtime::Scalar::cos(t63);
+            let t65: S = t3 * t64;
+            let t66: S = ::mpc_runtime::Scalar::sin(t63);
+            let t67: S = t3 * t66;
+            let t76: S = t29 + t54;
+            let t77: S = ::mpc_runtime::Scalar::cos(t76);
+            let t79: S = ::mpc_runtime::Scalar::sin(t76);
+            let t85: S = S::constant(0.008333333333333333)
+                * (t3 * t77 + (t3 * t55 + S::constant(2.0) * (t65 + t65)));
+            let t86: S = x[0] + t41 + t85;
+            let t92: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t3 * t33 + (t3 * t7 + S::constant(2.0) * (t19 + t19)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t79 + (t3 * t57 + S::constant(2.0) * (t67 + t67)));
+            let t93: S = t53 + t54;
+            let t123: S = -t18;
+            let t124: S = t3 * t123;
+            let t127: S = -t33;
+            let t134: S = -t57;
+            let t139: S = -t66;
+            let t140: S = t3 * t139;
+            let t147: S = -t79;
+            let t154: S = S::constant(0.008333333333333333)
+                * (t3 * t127 + (t3 * -t7 + S::constant(2.0) * (t124 + t124)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t147 + (t3 * t134 + S::constant(2.0) * (t140 + t140)));
+            let t155: S = t41 + t85;
+            let t158: S = S::constant(0.025) * t16;
+            let t189: S = S::constant(0.008333333333333333)
+                * (t31 + (t5 + S::constant(2.0) * (t16 + t16)))
+                + S::constant(0.008333333333333333)
+                    * (t77 + (t55 + S::constant(2.0) * (t64 + t64)));
+            let t195: S = S::constant(0.008333333333333333)
+                * (t33 + (t7 + S::constant(2.0) * (t18 + t18)))
+                + S::constant(0.008333333333333333)
+                    * (t79 + (t57 + S::constant(2.0) * (t66 + t66)));
+            let t196: S = S::constant(0.025) * t123;
+            let t197: S = t3 * t196;
+            let t198: S = t3 * t158;
+            let t203: S = S::constant(0.05) * t127;
+            let t205: S = S::constant(0.05) * t31;
+            let t217: S = S::constant(0.05) * t134;
+            let t219: S = S::constant(0.05) * t55;
+            let t226: S = t139 * S::constant(0.07500000000000001);
+            let t227: S = t3 * t226;
+            let t228: S = t64 * S::constant(0.07500000000000001);
+            let t229: S = t3 * t228;
+            let t239: S = t147 * S::constant(0.1);
+            let t241: S = t77 * S::constant(0.1);
+            let t248: S = S::constant(0.008333333333333333)
+                * (t3 * t203 + S::constant(2.0) * (t197 + t197))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t239 + (t3 * t217 + S::constant(2.0) * (t227 + t227)));
+            let t254: S = S::constant(0.008333333333333333)
+                * (t3 * t205 + S::constant(2.0) * (t198 + t198))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t241 + (t3 * t219 + S::constant(2.0) * (t229 + t229)));
+            let t282: S = -t16;
+            let t283: S = t3 * t282;
+            let t286: S = -t31;
+            let t293: S = -t55;
+            let t297: S = -t64;
+            let t298: S = t3 * t297;
+            let t303: S = -t77;
+            let t310: S = S::constant(0.008333333333333333)
+                * (t3 * t286 + (t3 * -t5 + S::constant(2.0) * (t283 + t283)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t303 + (t3 * t293 + S::constant(2.0) * (t298 + t298)));
+            let t329: S = S::constant(0.008333333333333333)
+                * (S::constant(2.0) * (t123 - t18) - t7 - t33)
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0) * (t139 - t66) - t57 - t79);
+            let t391: S = S::constant(0.008333333333333333)
+                * (t203 + S::constant(2.0) * (t196 + t196))
+                + S::constant(0.008333333333333333)
+                    * (t239 + (t217 + S::constant(2.0) * (t226 + t226)));
+            let t393: S = t3 * (S::constant(0.025) * t282);
+            let t407: S = t3 * (S::constant(0.07500000000000001) * t297);
+            let t419: S = S::constant(0.008333333333333333)
+                * (t3 * (S::constant(0.05) * t286) + S::constant(2.0) * (t393 + t393))
+                + S::constant(0.008333333333333333)
+                    * (t3 * (S::constant(0.1) * t303)
+                        + (t3 * (S::constant(0.05) * t293)
+                            + S::constant(2.0) * (t407 + t407)));
+            let t425: S = S::constant(0.008333333333333333)
+                * (t205 + S::constant(2.0) * (t158 + t158))
+                + S::constant(0.008333333333333333)
+                    * (t241 + (t219 + S::constant(2.0) * (t228 + t228)));
+            let t427: S = t3 * (S::constant(0.025) * -t158);
+            let t428: S = t3 * (t123 * S::constant(0.0006250000000000001));
+            let t455: S = t3 * (S::constant(0.07500000000000001) * -t228);
+            let t458: S = t3 * (t139 * S::constant(0.0056250000000000015));
+            let t477: S = S::constant(0.008333333333333333)
+                * (t3 * (S::constant(0.05) * -t205) + S::constant(2.0) * (t427 + t427))
+                + S::constant(0.008333333333333333)
+                    * (t3 * (S::constant(0.1) * -t241)
+                        + (t3 * (S::constant(0.05) * -t219)
+                            + S::constant(2.0) * (t455 + t455)));
+            let t483: S = S::constant(0.008333333333333333)
+                * (t3 * (t127 * S::constant(0.0025000000000000005))
+                    + S::constant(2.0) * (t428 + t428))
+                + S::constant(0.008333333333333333)
+                    * (t3 * (t147 * S::constant(0.010000000000000002))
+                        + (t3 * (t134 * S::constant(0.0025000000000000005))
+                            + S::constant(2.0) * (t458 + t458)));
+            (
+                [t86, t92, t93],
+                [
+                    t154,
+                    t155,
+                    t189,
+                    t248,
+                    t195,
+                    t254,
+                    t310,
+                    t329,
+                    t419,
+                    t391,
+                    t477,
+                    t154,
+                    t189,
+                    t248,
+                    t425,
+                    t483,
+                ],
+            )
+        }
+        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+        ) -> ([S; 2usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            ([t0, t1], [])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+        ) -> [S; 2usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            [t0, t1]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for ObstacleUnicycleExact<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "ObstacleUnicycleExact",
+            states: &["x", "y", "theta"],
+            inputs: &["v", "w"],
+            params: &[],
+            outputs: &[],
+            prediction: 15usize,
+            control: 3usize,
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::State(0usize),
+                ::mpc_runtime::mpc::Quantity::State(1usize),
+            ],
+            track: &[
+                (::mpc_runtime::mpc::Quantity::State(0usize), 5f64),
+                (::mpc_runtime::mpc::Quantity::State(1usize), 5f64),
+            ],
+            terminal: &[],
+            input_weight: &[0.1f64, 0.1f64],
+            input_rate_weight: &[0.05f64, 0.05f64],
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
+                    soft: None,
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-1.5f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
+                    soft: None,
+                },
+            ],
+            penalties: &[Some(0usize)],
+            arrays: &[("obstacles", 4usize, &["ox", "oy", "radius"])],
+            mode: ::mpc_runtime::mpc::Mode::Sqp {
+                max_iter: 200usize,
+                tol: 0.000000001f64,
+            },
+            warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
         };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..15usize {
-            let u = moves[k.min(2usize)];
-            let (next, jac) = ObstacleUnicycleExact::linearize(&self.xbar[k], &u, &p);
-            finite_model = finite_model & finite(&jac);
-            self.jac[k] = jac;
-            let (obs, obs_jac) = ObstacleUnicycleExact::observe(&next, &p);
-            finite_model = finite_model & finite(&next) & finite(&obs)
-                & finite(&obs_jac);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(5.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(5.0) * e * e;
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            let mut h = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
-            let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
-            for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
-                let (value, grad, hess) = ObstacleUnicycleExact::penalty0(&next, &p, &e);
-                cost += value;
-                for i in 0..3usize {
-                    h[i] += hess[i];
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&ObstacleUnicycleExact::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&ObstacleUnicycleExact::outputs(&x, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            match j {
+                0usize => {
+                    ObstacleUnicycleExact::penalty0(
+                            &x,
+                            &p,
+                            &::core::array::from_fn::<S, 3usize, _>(|i| entry[i]),
+                        )
+                        .0
                 }
-                for i in 0..2usize {
-                    g[i] += grad[i];
-                }
+                _ => panic!("penalty {j} of {}", 1usize),
             }
-            finite_model = finite_model & finite(&h) & finite(&g);
-            self.pen0_h[k] = h;
-            self.pen0_g[k] = g;
-            self.xbar[k + 1] = next;
         }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
-        }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
-        }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        Ok(cost)
     }
-    #[inline(always)]
-    fn condense(
-        &mut self,
-        qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &ObstacleUnicycleExactReference<T>,
-    ) {
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        {
-            let c0: T = moves[0][0];
-            let c1: T = moves[0][1];
-            let c2: T = moves[1][0];
-            let c3: T = moves[1][1];
-            let c4: T = moves[2][0];
-            let c5: T = moves[2][1];
-            let c13: T = uref[0] * T::constant(-0.2);
-            let c17: T = uref[1] * T::constant(-0.2);
-            let c23: T = c2 * T::constant(-0.1);
-            let c24: T = c13 + uprev[0] * T::constant(-0.1) + c0 * T::constant(0.4)
-                + c23;
-            let c27: T = c3 * T::constant(-0.1);
-            let c28: T = c17 + uprev[1] * T::constant(-0.1) + c1 * T::constant(0.4)
-                + c27;
-            let c34: T = c13 + c0 * T::constant(-0.1) + c2 * T::constant(0.4)
-                + c4 * T::constant(-0.1);
-            let c40: T = c17 + c1 * T::constant(-0.1) + c3 * T::constant(0.4)
-                + c5 * T::constant(-0.1);
-            let c43: T = c13 + c23 + c4 * T::constant(0.30000000000000004);
-            let c46: T = c17 + c27 + c5 * T::constant(0.30000000000000004);
-            self.gsum[0usize] = c24;
-            self.gsum[1usize] = c28;
-            self.gsum[2usize] = c34;
-            self.gsum[3usize] = c40;
-            self.gsum[4usize] = c43;
-            self.gsum[5usize] = c46;
-        }
-        self.hsum[0usize][0usize] = T::constant(0.4);
-        self.hsum[1usize][0usize] = T::constant(0.0);
-        self.hsum[1usize][1usize] = T::constant(0.4);
-        self.hsum[2usize][0usize] = T::constant(-0.1);
-        self.hsum[2usize][1usize] = T::constant(0.0);
-        self.hsum[2usize][2usize] = T::constant(0.4);
-        self.hsum[3usize][0usize] = T::constant(0.0);
-        self.hsum[3usize][1usize] = T::constant(-0.1);
-        self.hsum[3usize][2usize] = T::constant(0.0);
-        self.hsum[3usize][3usize] = T::constant(0.4);
-        self.hsum[4usize][0usize] = T::constant(0.0);
-        self.hsum[4usize][1usize] = T::constant(0.0);
-        self.hsum[4usize][2usize] = T::constant(-0.1);
-        self.hsum[4usize][3usize] = T::constant(0.0);
-        self.hsum[4usize][4usize] = T::constant(0.30000000000000004);
-        self.hsum[5usize][0usize] = T::constant(0.0);
-        self.hsum[5usize][1usize] = T::constant(0.0);
-        self.hsum[5usize][2usize] = T::constant(0.0);
-        self.hsum[5usize][3usize] = T::constant(-0.1);
-        self.hsum[5usize][4usize] = T::constant(0.0);
-        self.hsum[5usize][5usize] = T::constant(0.30000000000000004);
-        self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 3usize];
-        self.curv = [[<T as ::mpc_runtime::Real>::ZERO; 21usize]; 3usize];
-        for k in 0..14usize {
-            {
-                let c19: T = self.sens[2][0];
-                let c20: T = self.sens[2][1];
-                let c21: T = self.sens[2][2];
-                let c22: T = self.sens[2][3];
-                let c23: T = self.sens[2][4];
-                let c24: T = self.sens[2][5];
-                let c94: T = self.curv[2][0];
-                let c95: T = self.curv[2][1];
-                let c96: T = self.curv[2][2];
-                let c97: T = self.curv[2][3];
-                let c98: T = self.curv[2][4];
-                let c99: T = self.curv[2][5];
-                let c100: T = self.curv[2][6];
-                let c101: T = self.curv[2][7];
-                let c102: T = self.curv[2][8];
-                let c103: T = self.curv[2][9];
-                let c104: T = self.curv[2][10];
-                let c105: T = self.curv[2][11];
-                let c106: T = self.curv[2][12];
-                let c107: T = self.curv[2][13];
-                let c108: T = self.curv[2][14];
-                let c109: T = self.curv[2][15];
-                let c110: T = self.curv[2][16];
-                let c111: T = self.curv[2][17];
-                let c112: T = self.curv[2][18];
-                let c113: T = self.curv[2][19];
-                let c114: T = self.curv[2][20];
-                let c115: T = if k.min(2) == 0 {
-                    <T as ::mpc_runtime::Real>::ONE
-                } else {
-                    <T as ::mpc_runtime::Real>::ZERO
-                };
-                let c116: T = if k.min(2) == 1 {
-                    <T as ::mpc_runtime::Real>::ONE
-                } else {
-                    <T as ::mpc_runtime::Real>::ZERO
-                };
-                let c117: T = if k.min(2) == 2 {
-                    <T as ::mpc_runtime::Real>::ONE
-                } else {
-                    <T as ::mpc_runtime::Real>::ZERO
-                };
-                let c119: T = self.jac[k][0];
-                let c120: T = self.jac[k][1];
-                let c121: T = self.jac[k][2];
-                let c122: T = self.jac[k][3];
-                let c123: T = self.jac[k][4];
-                let c124: T = self.jac[k][5];
-                let c130: T = self.jac[k][6];
-                let c131: T = self.jac[k][7];
-                let c132: T = self.jac[k][8];
-                let c133: T = self.jac[k][9];
-                let c134: T = self.jac[k][10];
-                let c135: T = self.jac[k][11];
-                let c136: T = self.jac[k][12];
-                let c137: T = self.jac[k][13];
-                let c138: T = self.jac[k][14];
-                let c139: T = self.jac[k][15];
-                let c140: T = self.pen0_h[k][0];
-                let c141: T = self.pen0_h[k][1];
-                let c142: T = self.pen0_h[k][2];
-                let c143: T = self.pen0_g[k][0];
-                let c144: T = self.pen0_g[k][1];
-                let c148: T = self.sens[0][0] + c19 * c119 + c115 * c121;
-                let c152: T = self.sens[0][1] + c20 * c119 + c115 * c122;
-                let c156: T = self.sens[0][2] + c21 * c119 + c116 * c121;
-                let c160: T = self.sens[0][3] + c22 * c119 + c116 * c122;
-                let c164: T = self.sens[0][4] + c23 * c119 + c117 * c121;
-                let c168: T = self.sens[0][5] + c24 * c119 + c117 * c122;
-                let c172: T = self.sens[1][0] + c19 * c120 + c115 * c123;
-                let c176: T = self.sens[1][1] + c20 * c120 + c115 * c124;
-                let c180: T = self.sens[1][2] + c21 * c120 + c116 * c123;
-                let c184: T = self.sens[1][3] + c22 * c120 + c116 * c124;
-                let c188: T = self.sens[1][4] + c23 * c120 + c117 * c123;
-                let c192: T = self.sens[1][5] + c24 * c120 + c117 * c124;
-                let c194: T = c20 + c115 * T::constant(0.1);
-                let c196: T = c22 + c116 * T::constant(0.1);
-                let c198: T = c24 + c117 * T::constant(0.1);
-                let c223: T = self.obs[k][0] - reference.track[k][0];
-                let c225: T = c148 * T::constant(10.0);
-                let c230: T = c152 * T::constant(10.0);
-                let c237: T = c156 * T::constant(10.0);
-                let c246: T = c160 * T::constant(10.0);
-                let c257: T = c164 * T::constant(10.0);
-                let c270: T = c168 * T::constant(10.0);
-                let c285: T = self.obs[k][1] - reference.track[k][1];
-                let c286: T = c172 * T::constant(10.0);
-                let c291: T = c176 * T::constant(10.0);
-                let c298: T = c180 * T::constant(10.0);
-                let c307: T = c184 * T::constant(10.0);
-                let c318: T = c188 * T::constant(10.0);
-                let c331: T = c192 * T::constant(10.0);
-                let c348: T = c140 * c148 + c141 * c172;
-                let c351: T = c140 * c152 + c141 * c176;
-                let c354: T = c140 * c156 + c141 * c180;
-                let c357: T = c140 * c160 + c141 * c184;
-                let c360: T = c140 * c164 + c141 * c188;
-                let c366: T = c141 * c148 + c142 * c172;
-                let c369: T = c141 * c152 + c142 * c176;
-                let c372: T = c141 * c156 + c142 * c180;
-                let c375: T = c141 * c160 + c142 * c184;
-                let c378: T = c141 * c164 + c142 * c188;
-                let c385: T = self.gsum[0] + c223 * c225 + c285 * c286 + c143 * c148
-                    + c144 * c172;
-                let c393: T = self.gsum[1] + c223 * c230 + c285 * c291 + c143 * c152
-                    + c144 * c176;
-                let c405: T = self.gsum[2] + c223 * c237 + c285 * c298 + c143 * c156
-                    + c144 * c180;
-                let c421: T = self.gsum[3] + c223 * c246 + c285 * c307 + c143 * c160
-                    + c144 * c184;
-                let c441: T = self.gsum[4] + c223 * c257 + c285 * c318 + c143 * c164
-                    + c144 * c188;
-                let c465: T = self.gsum[5] + c223 * c270 + c285 * c331 + c143 * c168
-                    + c144 * c192;
-                let c492: T = c19 * c130 + c115 * c131;
-                let c495: T = c20 * c130 + c115 * c132;
-                let c498: T = c21 * c130 + c116 * c131;
-                let c501: T = c22 * c130 + c116 * c132;
-                let c504: T = c23 * c130 + c117 * c131;
-                let c508: T = c19 * c131;
-                let c510: T = c115 * c133;
-                let c511: T = c20 * c131 + c510;
-                let c512: T = c21 * c131;
-                let c514: T = c116 * c133;
-                let c521: T = c510 + c19 * c132;
-                let c524: T = c20 * c132 + c115 * c134;
-                let c526: T = c514 + c21 * c132;
-                let c529: T = c22 * c132 + c116 * c134;
-                let c540: T = self.curv[0][0] + c94 * c119 + c19 * c492 + c115 * c508;
-                let c546: T = self.curv[0][1] + c95 * c119 + c20 * c492 + c115 * c521;
-                let c552: T = self.curv[0][2] + c96 * c119 + c20 * c495 + c115 * c524;
-                let c558: T = self.curv[0][3] + c97 * c119 + c21 * c492 + c116 * c508;
-                let c564: T = self.curv[0][4] + c98 * c119 + c21 * c495 + c116 * c511;
-                let c570: T = self.curv[0][5] + c99 * c119 + c21 * c498 + c116 * c512;
-                let c576: T = self.curv[0][6] + c100 * c119 + c22 * c492 + c116 * c521;
-                let c582: T = self.curv[0][7] + c101 * c119 + c22 * c495 + c116 * c524;
-                let c588: T = self.curv[0][8] + c102 * c119 + c22 * c498 + c116 * c526;
-                let c594: T = self.curv[0][9] + c103 * c119 + c22 * c501 + c116 * c529;
-                let c600: T = self.curv[0][10] + c104 * c119 + c23 * c492 + c117 * c508;
-                let c606: T = self.curv[0][11] + c105 * c119 + c23 * c495 + c117 * c511;
-                let c612: T = self.curv[0][12] + c106 * c119 + c23 * c498 + c117 * c512;
-                let c618: T = self.curv[0][13] + c107 * c119 + c23 * c501
-                    + c117 * (c22 * c131 + c514);
-                let c624: T = self.curv[0][14] + c108 * c119 + c23 * c504
-                    + c117 * (c23 * c131);
-                let c630: T = self.curv[0][15] + c109 * c119 + c24 * c492 + c117 * c521;
-                let c636: T = self.curv[0][16] + c110 * c119 + c24 * c495 + c117 * c524;
-                let c642: T = self.curv[0][17] + c111 * c119 + c24 * c498 + c117 * c526;
-                let c648: T = self.curv[0][18] + c112 * c119 + c24 * c501 + c117 * c529;
-                let c654: T = self.curv[0][19] + c113 * c119 + c24 * c504
-                    + c117 * (c117 * c133 + c23 * c132);
-                let c660: T = self.curv[0][20] + c114 * c119
-                    + c24 * (c24 * c130 + c117 * c132)
-                    + c117 * (c24 * c132 + c117 * c134);
-                let c663: T = c19 * c135 + c115 * c136;
-                let c666: T = c20 * c135 + c115 * c137;
-                let c669: T = c21 * c135 + c116 * c136;
-                let c672: T = c22 * c135 + c116 * c137;
-                let c675: T = c23 * c135 + c117 * c136;
-                let c679: T = c19 * c136;
-                let c681: T = c115 * c138;
-                let c682: T = c20 * c136 + c681;
-                let c683: T = c21 * c136;
-                let c685: T = c116 * c138;
-                let c692: T = c681 + c19 * c137;
-                let c695: T = c20 * c137 + c115 * c139;
-                let c697: T = c685 + c21 * c137;
-                let c700: T = c22 * c137 + c116 * c139;
-                let c711: T = self.curv[1][0] + c94 * c120 + c19 * c663 + c115 * c679;
-                let c717: T = self.curv[1][1] + c95 * c120 + c20 * c663 + c115 * c692;
-                let c723: T = self.curv[1][2] + c96 * c120 + c20 * c666 + c115 * c695;
-                let c729: T = self.curv[1][3] + c97 * c120 + c21 * c663 + c116 * c679;
-                let c735: T = self.curv[1][4] + c98 * c120 + c21 * c666 + c116 * c682;
-                let c741: T = self.curv[1][5] + c99 * c120 + c21 * c669 + c116 * c683;
-                let c747: T = self.curv[1][6] + c100 * c120 + c22 * c663 + c116 * c692;
-                let c753: T = self.curv[1][7] + c101 * c120 + c22 * c666 + c116 * c695;
-                let c759: T = self.curv[1][8] + c102 * c120 + c22 * c669 + c116 * c697;
-                let c765: T = self.curv[1][9] + c103 * c120 + c22 * c672 + c116 * c700;
-                let c771: T = self.curv[1][10] + c104 * c120 + c23 * c663 + c117 * c679;
-                let c777: T = self.curv[1][11] + c105 * c120 + c23 * c666 + c117 * c682;
-                let c783: T = self.curv[1][12] + c106 * c120 + c23 * c669 + c117 * c683;
-                let c789: T = self.curv[1][13] + c107 * c120 + c23 * c672
-                    + c117 * (c22 * c136 + c685);
-                let c795: T = self.curv[1][14] + c108 * c120 + c23 * c675
-                    + c117 * (c23 * c136);
-                let c801: T = self.curv[1][15] + c109 * c120 + c24 * c663 + c117 * c692;
-                let c807: T = self.curv[1][16] + c110 * c120 + c24 * c666 + c117 * c695;
-                let c813: T = self.curv[1][17] + c111 * c120 + c24 * c669 + c117 * c697;
-                let c819: T = self.curv[1][18] + c112 * c120 + c24 * c672 + c117 * c700;
-                let c825: T = self.curv[1][19] + c113 * c120 + c24 * c675
-                    + c117 * (c117 * c138 + c23 * c137);
-                let c831: T = self.curv[1][20] + c114 * c120
-                    + c24 * (c24 * c135 + c117 * c137)
-                    + c117 * (c24 * c137 + c117 * c139);
-                let c834: T = c143 + c223 * T::constant(10.0);
-                let c835: T = c144 + T::constant(10.0) * c285;
-                let c899: T = self.hsum[0][0] + c148 * c225 + c172 * c286 + c148 * c348
-                    + c172 * c366 + (c540 * c834 + c711 * c835);
-                let c900: T = self.hsum[1][0] + c148 * c230 + c172 * c291 + c152 * c348
-                    + c176 * c366 + (c546 * c834 + c717 * c835);
-                let c901: T = self.hsum[1][1] + c152 * c230 + c176 * c291 + c152 * c351
-                    + c176 * c369 + (c552 * c834 + c723 * c835);
-                let c902: T = self.hsum[2][0] + c148 * c237 + c172 * c298 + c156 * c348
-                    + c180 * c366 + (c558 * c834 + c729 * c835);
-                let c903: T = self.hsum[2][1] + c152 * c237 + c176 * c298 + c156 * c351
-                    + c180 * c369 + (c564 * c834 + c735 * c835);
-                let c904: T = self.hsum[2][2] + c156 * c237 + c180 * c298 + c156 * c354
-                    + c180 * c372 + (c570 * c834 + c741 * c835);
-                let c905: T = self.hsum[3][0] + c148 * c246 + c172 * c307 + c160 * c348
-                    + c184 * c366 + (c576 * c834 + c747 * c835);
-                let c906: T = self.hsum[3][1] + c152 * c246 + c176 * c307 + c160 * c351
-                    + c184 * c369 + (c582 * c834 + c753 * c835);
-                let c907: T = self.hsum[3][2] + c156 * c246 + c180 * c307 + c160 * c354
-                    + c184 * c372 + (c588 * c834 + c759 * c835);
-                let c908: T = self.hsum[3][3] + c160 * c246 + c184 * c307 + c160 * c357
-                    + c184 * c375 + (c594 * c834 + c765 * c835);
-                let c909: T = self.hsum[4][0] + c148 * c257 + c172 * c318 + c164 * c348
-                    + c188 * c366 + (c600 * c834 + c771 * c835);
-                let c910: T = self.hsum[4][1] + c152 * c257 + c176 * c318 + c164 * c351
-                    + c188 * c369 + (c606 * c834 + c777 * c835);
-                let c911: T = self.hsum[4][2] + c156 * c257 + c180 * c318 + c164 * c354
-                    + c188 * c372 + (c612 * c834 + c783 * c835);
-                let c912: T = self.hsum[4][3] + c160 * c257 + c184 * c318 + c164 * c357
-                    + c188 * c375 + (c618 * c834 + c789 * c835);
-                let c913: T = self.hsum[4][4] + c164 * c257 + c188 * c318 + c164 * c360
-                    + c188 * c378 + (c624 * c834 + c795 * c835);
-                let c914: T = self.hsum[5][0] + c148 * c270 + c172 * c331 + c168 * c348
-                    + c192 * c366 + (c630 * c834 + c801 * c835);
-                let c915: T = self.hsum[5][1] + c152 * c270 + c176 * c331 + c168 * c351
-                    + c192 * c369 + (c636 * c834 + c807 * c835);
-                let c916: T = self.hsum[5][2] + c156 * c270 + c180 * c331 + c168 * c354
-                    + c192 * c372 + (c642 * c834 + c813 * c835);
-                let c917: T = self.hsum[5][3] + c160 * c270 + c184 * c331 + c168 * c357
-                    + c192 * c375 + (c648 * c834 + c819 * c835);
-                let c918: T = self.hsum[5][4] + c164 * c270 + c188 * c331 + c168 * c360
-                    + c192 * c378 + (c654 * c834 + c825 * c835);
-                let c919: T = self.hsum[5][5] + c168 * c270 + c192 * c331
-                    + c168 * (c140 * c168 + c141 * c192)
-                    + c192 * (c141 * c168 + c142 * c192) + (c660 * c834 + c831 * c835);
-                self.sens[0usize][0usize] = c148;
-                self.sens[0usize][1usize] = c152;
-                self.sens[0usize][2usize] = c156;
-                self.sens[0usize][3usize] = c160;
-                self.sens[0usize][4usize] = c164;
-                self.sens[0usize][5usize] = c168;
-                self.sens[1usize][0usize] = c172;
-                self.sens[1usize][1usize] = c176;
-                self.sens[1usize][2usize] = c180;
-                self.sens[1usize][3usize] = c184;
-                self.sens[1usize][4usize] = c188;
-                self.sens[1usize][5usize] = c192;
-                self.sens[2usize][0usize] = c19;
-                self.sens[2usize][1usize] = c194;
-                self.sens[2usize][2usize] = c21;
-                self.sens[2usize][3usize] = c196;
-                self.sens[2usize][4usize] = c23;
-                self.sens[2usize][5usize] = c198;
-                self.curv[0usize][0usize] = c540;
-                self.curv[0usize][1usize] = c546;
-                self.curv[0usize][2usize] = c552;
-                self.curv[0usize][3usize] = c558;
-                self.curv[0usize][4usize] = c564;
-                self.curv[0usize][5usize] = c570;
-                self.curv[0usize][6usize] = c576;
-                self.curv[0usize][7usize] = c582;
-                self.curv[0usize][8usize] = c588;
-                self.curv[0usize][9usize] = c594;
-                self.curv[0usize][10usize] = c600;
-                self.curv[0usize][11usize] = c606;
-                self.curv[0usize][12usize] = c612;
-                self.curv[0usize][13usize] = c618;
-                self.curv[0usize][14usize] = c624;
-                self.curv[0usize][15usize] = c630;
-                self.curv[0usize][16usize] = c636;
-                self.curv[0usize][17usize] = c642;
-                self.curv[0usize][18usize] = c648;
-                self.curv[0usize][19usize] = c654;
-                self.curv[0usize][20usize] = c660;
-                self.curv[1usize][0usize] = c711;
-                self.curv[1usize][1usize] = c717;
-                self.curv[1usize][2usize] = c723;
-                self.curv[1usize][3usize] = c729;
-                self.curv[1usize][4usize] = c735;
-                self.curv[1usize][5usize] = c741;
-                self.curv[1usize][6usize] = c747;
-                self.curv[1usize][7usize] = c753;
-                self.curv[1usize][8usize] = c759;
-                self.curv[1usize][9usize] = c765;
-                self.curv[1usize][10usize] = c771;
-                self.curv[1usize][11usize] = c777;
-                self.curv[1usize][12usize] = c783;
-                self.curv[1usize][13usize] = c789;
-                self.curv[1usize][14usize] = c795;
-                self.curv[1usize][15usize] = c801;
-                self.curv[1usize][16usize] = c807;
-                self.curv[1usize][17usize] = c813;
-                self.curv[1usize][18usize] = c819;
-                self.curv[1usize][19usize] = c825;
-                self.curv[1usize][20usize] = c831;
-                self.curv[2usize][0usize] = c94;
-                self.curv[2usize][1usize] = c95;
-                self.curv[2usize][2usize] = c96;
-                self.curv[2usize][3usize] = c97;
-                self.curv[2usize][4usize] = c98;
-                self.curv[2usize][5usize] = c99;
-                self.curv[2usize][6usize] = c100;
-                self.curv[2usize][7usize] = c101;
-                self.curv[2usize][8usize] = c102;
-                self.curv[2usize][9usize] = c103;
-                self.curv[2usize][10usize] = c104;
-                self.curv[2usize][11usize] = c105;
-                self.curv[2usize][12usize] = c106;
-                self.curv[2usize][13usize] = c107;
-                self.curv[2usize][14usize] = c108;
-                self.curv[2usize][15usize] = c109;
-                self.curv[2usize][16usize] = c110;
-                self.curv[2usize][17usize] = c111;
-                self.curv[2usize][18usize] = c112;
-                self.curv[2usize][19usize] = c113;
-                self.curv[2usize][20usize] = c114;
-                self.hsum[0usize][0usize] = c899;
-                self.hsum[1usize][0usize] = c900;
-                self.hsum[1usize][1usize] = c901;
-                self.hsum[2usize][0usize] = c902;
-                self.hsum[2usize][1usize] = c903;
-                self.hsum[2usize][2usize] = c904;
-                self.hsum[3usize][0usize] = c905;
-                self.hsum[3usize][1usize] = c906;
-                self.hsum[3usize][2usize] = c907;
-                self.hsum[3usize][3usize] = c908;
-                self.hsum[4usize][0usize] = c909;
-                self.hsum[4usize][1usize] = c910;
-                self.hsum[4usize][2usize] = c911;
-                self.hsum[4usize][3usize] = c912;
-                self.hsum[4usize][4usize] = c913;
-                self.hsum[5usize][0usize] = c914;
-                self.hsum[5usize][1usize] = c915;
-                self.hsum[5usize][2usize] = c916;
-                self.hsum[5usize][3usize] = c917;
-                self.hsum[5usize][4usize] = c918;
-                self.hsum[5usize][5usize] = c919;
-                self.gsum[0usize] = c385;
-                self.gsum[1usize] = c393;
-                self.gsum[2usize] = c405;
-                self.gsum[3usize] = c421;
-                self.gsum[4usize] = c441;
-                self.gsum[5usize] = c465;
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for ObstacleUnicycleExactKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 16usize]; 15usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+                pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+                pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+                sens: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 3usize],
+                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
+                gsum: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
+                curv: [[<T as ::mpc_runtime::Real>::ZERO; 21usize]; 3usize],
             }
         }
-        {
-            let k: usize = 14usize;
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 6usize, 0usize>
+    for ObstacleUnicycleExactKernels<T> {
+        type State = ObstacleUnicycleExactState<T>;
+        type Reference = ObstacleUnicycleExactReference<T>;
+        type Params = ObstacleUnicycleExactParams<T>;
+        type States = [[T; 3usize]; 15usize];
+        const LINEARIZATION_OPERATIONS: usize = ObstacleUnicycleExact::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = ObstacleUnicycleExact::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = ObstacleUnicycleExact::OBJECTIVE_OPERATIONS;
+        const EXACT_HESSIAN: bool = true;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>) {}
+        fn check(
+            state: &ObstacleUnicycleExactState<T>,
+            reference: &ObstacleUnicycleExactReference<T>,
+            params: &ObstacleUnicycleExactParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
             {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 2usize]; 3usize],
+            state: &ObstacleUnicycleExactState<T>,
+            reference: &ObstacleUnicycleExactReference<T>,
+            params: &ObstacleUnicycleExactParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..15usize {
+                let u = moves[k.min(2usize)];
+                let (next, jac) = ObstacleUnicycleExact::linearize(
+                    &self.xbar[k],
+                    &u,
+                    &p,
+                );
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+                let (obs, obs_jac) = ObstacleUnicycleExact::observe(&next, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(5.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(5.0) * e * e;
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                let mut h = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+                let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+                for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
+                    let (value, grad, hess) = ObstacleUnicycleExact::penalty0(
+                        &next,
+                        &p,
+                        &e,
+                    );
+                    cost += value;
+                    for i in 0..3usize {
+                        h[i] += hess[i];
+                    }
+                    for i in 0..2usize {
+                        g[i] += grad[i];
+                    }
+                }
+                finite_model = finite_model & finite(&h) & finite(&g);
+                self.pen0_h[k] = h;
+                self.pen0_g[k] = g;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &ObstacleUnicycleExactReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c0: T = moves[0][0];
+                let c1: T = moves[0][1];
+                let c2: T = moves[1][0];
+                let c3: T = moves[1][1];
+                let c4: T = moves[2][0];
+                let c5: T = moves[2][1];
+                let c13: T = uref[0] * T::constant(-0.2);
+                let c17: T = uref[1] * T::constant(-0.2);
+                let c23: T = c2 * T::constant(-0.1);
+                let c24: T = c13 + uprev[0] * T::constant(-0.1) + c0 * T::constant(0.4)
+                    + c23;
+                let c27: T = c3 * T::constant(-0.1);
+                let c28: T = c17 + uprev[1] * T::constant(-0.1) + c1 * T::constant(0.4)
+                    + c27;
+                let c34: T = c13 + c0 * T::constant(-0.1) + c2 * T::constant(0.4)
+                    + c4 * T::constant(-0.1);
+                let c40: T = c17 + c1 * T::constant(-0.1) + c3 * T::constant(0.4)
+                    + c5 * T::constant(-0.1);
+                let c43: T = c13 + c23 + c4 * T::constant(0.30000000000000004);
+                let c46: T = c17 + c27 + c5 * T::constant(0.30000000000000004);
+                self.gsum[0usize] = c24;
+                self.gsum[1usize] = c28;
+                self.gsum[2usize] = c34;
+                self.gsum[3usize] = c40;
+                self.gsum[4usize] = c43;
+                self.gsum[5usize] = c46;
+            }
+            self.hsum[0usize][0usize] = T::constant(0.4);
+            self.hsum[1usize][0usize] = T::constant(0.0);
+            self.hsum[1usize][1usize] = T::constant(0.4);
+            self.hsum[2usize][0usize] = T::constant(-0.1);
+            self.hsum[2usize][1usize] = T::constant(0.0);
+            self.hsum[2usize][2usize] = T::constant(0.4);
+            self.hsum[3usize][0usize] = T::constant(0.0);
+            self.hsum[3usize][1usize] = T::constant(-0.1);
+            self.hsum[3usize][2usize] = T::constant(0.0);
+            self.hsum[3usize][3usize] = T::constant(0.4);
+            self.hsum[4usize][0usize] = T::constant(0.0);
+            self.hsum[4usize][1usize] = T::constant(0.0);
+            self.hsum[4usize][2usize] = T::constant(-0.1);
+            self.hsum[4usize][3usize] = T::constant(0.0);
+            self.hsum[4usize][4usize] = T::constant(0.30000000000000004);
+            self.hsum[5usize][0usize] = T::constant(0.0);
+            self.hsum[5usize][1usize] = T::constant(0.0);
+            self.hsum[5usize][2usize] = T::constant(0.0);
+            self.hsum[5usize][3usize] = T::constant(-0.1);
+            self.hsum[5usize][4usize] = T::constant(0.0);
+            self.hsum[5usize][5usize] = T::constant(0.30000000000000004);
+            self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 3usize];
+            self.curv = [[<T as ::mpc_runtime::Real>::ZERO; 21usize]; 3usize];
+            for k in 0..14usize {
                 {
                     let c19: T = self.sens[2][0];
                     let c20: T = self.sens[2][1];
@@ -3729,466 +3408,864 @@ for ObstacleUnicycleExactKernels<T> {
                     self.gsum[5usize] = c465;
                 }
             }
-        }
-        for a in 0..6usize {
-            for b in 0..=a {
-                qp.h[a][b] = self.hsum[a][b];
-                qp.h[b][a] = self.hsum[a][b];
+            {
+                let k: usize = 14usize;
+                {
+                    {
+                        let c19: T = self.sens[2][0];
+                        let c20: T = self.sens[2][1];
+                        let c21: T = self.sens[2][2];
+                        let c22: T = self.sens[2][3];
+                        let c23: T = self.sens[2][4];
+                        let c24: T = self.sens[2][5];
+                        let c94: T = self.curv[2][0];
+                        let c95: T = self.curv[2][1];
+                        let c96: T = self.curv[2][2];
+                        let c97: T = self.curv[2][3];
+                        let c98: T = self.curv[2][4];
+                        let c99: T = self.curv[2][5];
+                        let c100: T = self.curv[2][6];
+                        let c101: T = self.curv[2][7];
+                        let c102: T = self.curv[2][8];
+                        let c103: T = self.curv[2][9];
+                        let c104: T = self.curv[2][10];
+                        let c105: T = self.curv[2][11];
+                        let c106: T = self.curv[2][12];
+                        let c107: T = self.curv[2][13];
+                        let c108: T = self.curv[2][14];
+                        let c109: T = self.curv[2][15];
+                        let c110: T = self.curv[2][16];
+                        let c111: T = self.curv[2][17];
+                        let c112: T = self.curv[2][18];
+                        let c113: T = self.curv[2][19];
+                        let c114: T = self.curv[2][20];
+                        let c115: T = if k.min(2) == 0 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c116: T = if k.min(2) == 1 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c117: T = if k.min(2) == 2 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c119: T = self.jac[k][0];
+                        let c120: T = self.jac[k][1];
+                        let c121: T = self.jac[k][2];
+                        let c122: T = self.jac[k][3];
+                        let c123: T = self.jac[k][4];
+                        let c124: T = self.jac[k][5];
+                        let c130: T = self.jac[k][6];
+                        let c131: T = self.jac[k][7];
+                        let c132: T = self.jac[k][8];
+                        let c133: T = self.jac[k][9];
+                        let c134: T = self.jac[k][10];
+                        let c135: T = self.jac[k][11];
+                        let c136: T = self.jac[k][12];
+                        let c137: T = self.jac[k][13];
+                        let c138: T = self.jac[k][14];
+                        let c139: T = self.jac[k][15];
+                        let c140: T = self.pen0_h[k][0];
+                        let c141: T = self.pen0_h[k][1];
+                        let c142: T = self.pen0_h[k][2];
+                        let c143: T = self.pen0_g[k][0];
+                        let c144: T = self.pen0_g[k][1];
+                        let c148: T = self.sens[0][0] + c19 * c119 + c115 * c121;
+                        let c152: T = self.sens[0][1] + c20 * c119 + c115 * c122;
+                        let c156: T = self.sens[0][2] + c21 * c119 + c116 * c121;
+                        let c160: T = self.sens[0][3] + c22 * c119 + c116 * c122;
+                        let c164: T = self.sens[0][4] + c23 * c119 + c117 * c121;
+                        let c168: T = self.sens[0][5] + c24 * c119 + c117 * c122;
+                        let c172: T = self.sens[1][0] + c19 * c120 + c115 * c123;
+                        let c176: T = self.sens[1][1] + c20 * c120 + c115 * c124;
+                        let c180: T = self.sens[1][2] + c21 * c120 + c116 * c123;
+                        let c184: T = self.sens[1][3] + c22 * c120 + c116 * c124;
+                        let c188: T = self.sens[1][4] + c23 * c120 + c117 * c123;
+                        let c192: T = self.sens[1][5] + c24 * c120 + c117 * c124;
+                        let c194: T = c20 + c115 * T::constant(0.1);
+                        let c196: T = c22 + c116 * T::constant(0.1);
+                        let c198: T = c24 + c117 * T::constant(0.1);
+                        let c223: T = self.obs[k][0] - reference.track[k][0];
+                        let c225: T = c148 * T::constant(10.0);
+                        let c230: T = c152 * T::constant(10.0);
+                        let c237: T = c156 * T::constant(10.0);
+                        let c246: T = c160 * T::constant(10.0);
+                        let c257: T = c164 * T::constant(10.0);
+                        let c270: T = c168 * T::constant(10.0);
+                        let c285: T = self.obs[k][1] - reference.track[k][1];
+                        let c286: T = c172 * T::constant(10.0);
+                        let c291: T = c176 * T::constant(10.0);
+                        let c298: T = c180 * T::constant(10.0);
+                        let c307: T = c184 * T::constant(10.0);
+                        let c318: T = c188 * T::constant(10.0);
+                        let c331: T = c192 * T::constant(10.0);
+                        let c348: T = c140 * c148 + c141 * c172;
+                        let c351: T = c140 * c152 + c141 * c176;
+                        let c354: T = c140 * c156 + c141 * c180;
+                        let c357: T = c140 * c160 + c141 * c184;
+                        let c360: T = c140 * c164 + c141 * c188;
+                        let c366: T = c141 * c148 + c142 * c172;
+                        let c369: T = c141 * c152 + c142 * c176;
+                        let c372: T = c141 * c156 + c142 * c180;
+                        let c375: T = c141 * c160 + c142 * c184;
+                        let c378: T = c141 * c164 + c142 * c188;
+                        let c385: T = self.gsum[0] + c223 * c225 + c285 * c286
+                            + c143 * c148 + c144 * c172;
+                        let c393: T = self.gsum[1] + c223 * c230 + c285 * c291
+                            + c143 * c152 + c144 * c176;
+                        let c405: T = self.gsum[2] + c223 * c237 + c285 * c298
+                            + c143 * c156 + c144 * c180;
+                        let c421: T = self.gsum[3] + c223 * c246 + c285 * c307
+                            + c143 * c160 + c144 * c184;
+                        let c441: T = self.gsum[4] + c223 * c257 + c285 * c318
+                            + c143 * c164 + c144 * c188;
+                        let c465: T = self.gsum[5] + c223 * c270 + c285 * c331
+                            + c143 * c168 + c144 * c192;
+                        let c492: T = c19 * c130 + c115 * c131;
+                        let c495: T = c20 * c130 + c115 * c132;
+                        let c498: T = c21 * c130 + c116 * c131;
+                        let c501: T = c22 * c130 + c116 * c132;
+                        let c504: T = c23 * c130 + c117 * c131;
+                        let c508: T = c19 * c131;
+                        let c510: T = c115 * c133;
+                        let c511: T = c20 * c131 + c510;
+                        let c512: T = c21 * c131;
+                        let c514: T = c116 * c133;
+                        let c521: T = c510 + c19 * c132;
+                        let c524: T = c20 * c132 + c115 * c134;
+                        let c526: T = c514 + c21 * c132;
+                        let c529: T = c22 * c132 + c116 * c134;
+                        let c540: T = self.curv[0][0] + c94 * c119 + c19 * c492
+                            + c115 * c508;
+                        let c546: T = self.curv[0][1] + c95 * c119 + c20 * c492
+                            + c115 * c521;
+                        let c552: T = self.curv[0][2] + c96 * c119 + c20 * c495
+                            + c115 * c524;
+                        let c558: T = self.curv[0][3] + c97 * c119 + c21 * c492
+                            + c116 * c508;
+                        let c564: T = self.curv[0][4] + c98 * c119 + c21 * c495
+                            + c116 * c511;
+                        let c570: T = self.curv[0][5] + c99 * c119 + c21 * c498
+                            + c116 * c512;
+                        let c576: T = self.curv[0][6] + c100 * c119 + c22 * c492
+                            + c116 * c521;
+                        let c582: T = self.curv[0][7] + c101 * c119 + c22 * c495
+                            + c116 * c524;
+                        let c588: T = self.curv[0][8] + c102 * c119 + c22 * c498
+                            + c116 * c526;
+                        let c594: T = self.curv[0][9] + c103 * c119 + c22 * c501
+                            + c116 * c529;
+                        let c600: T = self.curv[0][10] + c104 * c119 + c23 * c492
+                            + c117 * c508;
+                        let c606: T = self.curv[0][11] + c105 * c119 + c23 * c495
+                            + c117 * c511;
+                        let c612: T = self.curv[0][12] + c106 * c119 + c23 * c498
+                            + c117 * c512;
+                        let c618: T = self.curv[0][13] + c107 * c119 + c23 * c501
+                            + c117 * (c22 * c131 + c514);
+                        let c624: T = self.curv[0][14] + c108 * c119 + c23 * c504
+                            + c117 * (c23 * c131);
+                        let c630: T = self.curv[0][15] + c109 * c119 + c24 * c492
+                            + c117 * c521;
+                        let c636: T = self.curv[0][16] + c110 * c119 + c24 * c495
+                            + c117 * c524;
+                        let c642: T = self.curv[0][17] + c111 * c119 + c24 * c498
+                            + c117 * c526;
+                        let c648: T = self.curv[0][18] + c112 * c119 + c24 * c501
+                            + c117 * c529;
+                        let c654: T = self.curv[0][19] + c113 * c119 + c24 * c504
+                            + c117 * (c117 * c133 + c23 * c132);
+                        let c660: T = self.curv[0][20] + c114 * c119
+                            + c24 * (c24 * c130 + c117 * c132)
+                            + c117 * (c24 * c132 + c117 * c134);
+                        let c663: T = c19 * c135 + c115 * c136;
+                        let c666: T = c20 * c135 + c115 * c137;
+                        let c669: T = c21 * c135 + c116 * c136;
+                        let c672: T = c22 * c135 + c116 * c137;
+                        let c675: T = c23 * c135 + c117 * c136;
+                        let c679: T = c19 * c136;
+                        let c681: T = c115 * c138;
+                        let c682: T = c20 * c136 + c681;
+                        let c683: T = c21 * c136;
+                        let c685: T = c116 * c138;
+                        let c692: T = c681 + c19 * c137;
+                        let c695: T = c20 * c137 + c115 * c139;
+                        let c697: T = c685 + c21 * c137;
+                        let c700: T = c22 * c137 + c116 * c139;
+                        let c711: T = self.curv[1][0] + c94 * c120 + c19 * c663
+                            + c115 * c679;
+                        let c717: T = self.curv[1][1] + c95 * c120 + c20 * c663
+                            + c115 * c692;
+                        let c723: T = self.curv[1][2] + c96 * c120 + c20 * c666
+                            + c115 * c695;
+                        let c729: T = self.curv[1][3] + c97 * c120 + c21 * c663
+                            + c116 * c679;
+                        let c735: T = self.curv[1][4] + c98 * c120 + c21 * c666
+                            + c116 * c682;
+                        let c741: T = self.curv[1][5] + c99 * c120 + c21 * c669
+                            + c116 * c683;
+                        let c747: T = self.curv[1][6] + c100 * c120 + c22 * c663
+                            + c116 * c692;
+                        let c753: T = self.curv[1][7] + c101 * c120 + c22 * c666
+                            + c116 * c695;
+                        let c759: T = self.curv[1][8] + c102 * c120 + c22 * c669
+                            + c116 * c697;
+                        let c765: T = self.curv[1][9] + c103 * c120 + c22 * c672
+                            + c116 * c700;
+                        let c771: T = self.curv[1][10] + c104 * c120 + c23 * c663
+                            + c117 * c679;
+                        let c777: T = self.curv[1][11] + c105 * c120 + c23 * c666
+                            + c117 * c682;
+                        let c783: T = self.curv[1][12] + c106 * c120 + c23 * c669
+                            + c117 * c683;
+                        let c789: T = self.curv[1][13] + c107 * c120 + c23 * c672
+                            + c117 * (c22 * c136 + c685);
+                        let c795: T = self.curv[1][14] + c108 * c120 + c23 * c675
+                            + c117 * (c23 * c136);
+                        let c801: T = self.curv[1][15] + c109 * c120 + c24 * c663
+                            + c117 * c692;
+                        let c807: T = self.curv[1][16] + c110 * c120 + c24 * c666
+                            + c117 * c695;
+                        let c813: T = self.curv[1][17] + c111 * c120 + c24 * c669
+                            + c117 * c697;
+                        let c819: T = self.curv[1][18] + c112 * c120 + c24 * c672
+                            + c117 * c700;
+                        let c825: T = self.curv[1][19] + c113 * c120 + c24 * c675
+                            + c117 * (c117 * c138 + c23 * c137);
+                        let c831: T = self.curv[1][20] + c114 * c120
+                            + c24 * (c24 * c135 + c117 * c137)
+                            + c117 * (c24 * c137 + c117 * c139);
+                        let c834: T = c143 + c223 * T::constant(10.0);
+                        let c835: T = c144 + T::constant(10.0) * c285;
+                        let c899: T = self.hsum[0][0] + c148 * c225 + c172 * c286
+                            + c148 * c348 + c172 * c366 + (c540 * c834 + c711 * c835);
+                        let c900: T = self.hsum[1][0] + c148 * c230 + c172 * c291
+                            + c152 * c348 + c176 * c366 + (c546 * c834 + c717 * c835);
+                        let c901: T = self.hsum[1][1] + c152 * c230 + c176 * c291
+                            + c152 * c351 + c176 * c369 + (c552 * c834 + c723 * c835);
+                        let c902: T = self.hsum[2][0] + c148 * c237 + c172 * c298
+                            + c156 * c348 + c180 * c366 + (c558 * c834 + c729 * c835);
+                        let c903: T = self.hsum[2][1] + c152 * c237 + c176 * c298
+                            + c156 * c351 + c180 * c369 + (c564 * c834 + c735 * c835);
+                        let c904: T = self.hsum[2][2] + c156 * c237 + c180 * c298
+                            + c156 * c354 + c180 * c372 + (c570 * c834 + c741 * c835);
+                        let c905: T = self.hsum[3][0] + c148 * c246 + c172 * c307
+                            + c160 * c348 + c184 * c366 + (c576 * c834 + c747 * c835);
+                        let c906: T = self.hsum[3][1] + c152 * c246 + c176 * c307
+                            + c160 * c351 + c184 * c369 + (c582 * c834 + c753 * c835);
+                        let c907: T = self.hsum[3][2] + c156 * c246 + c180 * c307
+                            + c160 * c354 + c184 * c372 + (c588 * c834 + c759 * c835);
+                        let c908: T = self.hsum[3][3] + c160 * c246 + c184 * c307
+                            + c160 * c357 + c184 * c375 + (c594 * c834 + c765 * c835);
+                        let c909: T = self.hsum[4][0] + c148 * c257 + c172 * c318
+                            + c164 * c348 + c188 * c366 + (c600 * c834 + c771 * c835);
+                        let c910: T = self.hsum[4][1] + c152 * c257 + c176 * c318
+                            + c164 * c351 + c188 * c369 + (c606 * c834 + c777 * c835);
+                        let c911: T = self.hsum[4][2] + c156 * c257 + c180 * c318
+                            + c164 * c354 + c188 * c372 + (c612 * c834 + c783 * c835);
+                        let c912: T = self.hsum[4][3] + c160 * c257 + c184 * c318
+                            + c164 * c357 + c188 * c375 + (c618 * c834 + c789 * c835);
+                        let c913: T = self.hsum[4][4] + c164 * c257 + c188 * c318
+                            + c164 * c360 + c188 * c378 + (c624 * c834 + c795 * c835);
+                        let c914: T = self.hsum[5][0] + c148 * c270 + c172 * c331
+                            + c168 * c348 + c192 * c366 + (c630 * c834 + c801 * c835);
+                        let c915: T = self.hsum[5][1] + c152 * c270 + c176 * c331
+                            + c168 * c351 + c192 * c369 + (c636 * c834 + c807 * c835);
+                        let c916: T = self.hsum[5][2] + c156 * c270 + c180 * c331
+                            + c168 * c354 + c192 * c372 + (c642 * c834 + c813 * c835);
+                        let c917: T = self.hsum[5][3] + c160 * c270 + c184 * c331
+                            + c168 * c357 + c192 * c375 + (c648 * c834 + c819 * c835);
+                        let c918: T = self.hsum[5][4] + c164 * c270 + c188 * c331
+                            + c168 * c360 + c192 * c378 + (c654 * c834 + c825 * c835);
+                        let c919: T = self.hsum[5][5] + c168 * c270 + c192 * c331
+                            + c168 * (c140 * c168 + c141 * c192)
+                            + c192 * (c141 * c168 + c142 * c192)
+                            + (c660 * c834 + c831 * c835);
+                        self.sens[0usize][0usize] = c148;
+                        self.sens[0usize][1usize] = c152;
+                        self.sens[0usize][2usize] = c156;
+                        self.sens[0usize][3usize] = c160;
+                        self.sens[0usize][4usize] = c164;
+                        self.sens[0usize][5usize] = c168;
+                        self.sens[1usize][0usize] = c172;
+                        self.sens[1usize][1usize] = c176;
+                        self.sens[1usize][2usize] = c180;
+                        self.sens[1usize][3usize] = c184;
+                        self.sens[1usize][4usize] = c188;
+                        self.sens[1usize][5usize] = c192;
+                        self.sens[2usize][0usize] = c19;
+                        self.sens[2usize][1usize] = c194;
+                        self.sens[2usize][2usize] = c21;
+                        self.sens[2usize][3usize] = c196;
+                        self.sens[2usize][4usize] = c23;
+                        self.sens[2usize][5usize] = c198;
+                        self.curv[0usize][0usize] = c540;
+                        self.curv[0usize][1usize] = c546;
+                        self.curv[0usize][2usize] = c552;
+                        self.curv[0usize][3usize] = c558;
+                        self.curv[0usize][4usize] = c564;
+                        self.curv[0usize][5usize] = c570;
+                        self.curv[0usize][6usize] = c576;
+                        self.curv[0usize][7usize] = c582;
+                        self.curv[0usize][8usize] = c588;
+                        self.curv[0usize][9usize] = c594;
+                        self.curv[0usize][10usize] = c600;
+                        self.curv[0usize][11usize] = c606;
+                        self.curv[0usize][12usize] = c612;
+                        self.curv[0usize][13usize] = c618;
+                        self.curv[0usize][14usize] = c624;
+                        self.curv[0usize][15usize] = c630;
+                        self.curv[0usize][16usize] = c636;
+                        self.curv[0usize][17usize] = c642;
+                        self.curv[0usize][18usize] = c648;
+                        self.curv[0usize][19usize] = c654;
+                        self.curv[0usize][20usize] = c660;
+                        self.curv[1usize][0usize] = c711;
+                        self.curv[1usize][1usize] = c717;
+                        self.curv[1usize][2usize] = c723;
+                        self.curv[1usize][3usize] = c729;
+                        self.curv[1usize][4usize] = c735;
+                        self.curv[1usize][5usize] = c741;
+                        self.curv[1usize][6usize] = c747;
+                        self.curv[1usize][7usize] = c753;
+                        self.curv[1usize][8usize] = c759;
+                        self.curv[1usize][9usize] = c765;
+                        self.curv[1usize][10usize] = c771;
+                        self.curv[1usize][11usize] = c777;
+                        self.curv[1usize][12usize] = c783;
+                        self.curv[1usize][13usize] = c789;
+                        self.curv[1usize][14usize] = c795;
+                        self.curv[1usize][15usize] = c801;
+                        self.curv[1usize][16usize] = c807;
+                        self.curv[1usize][17usize] = c813;
+                        self.curv[1usize][18usize] = c819;
+                        self.curv[1usize][19usize] = c825;
+                        self.curv[1usize][20usize] = c831;
+                        self.curv[2usize][0usize] = c94;
+                        self.curv[2usize][1usize] = c95;
+                        self.curv[2usize][2usize] = c96;
+                        self.curv[2usize][3usize] = c97;
+                        self.curv[2usize][4usize] = c98;
+                        self.curv[2usize][5usize] = c99;
+                        self.curv[2usize][6usize] = c100;
+                        self.curv[2usize][7usize] = c101;
+                        self.curv[2usize][8usize] = c102;
+                        self.curv[2usize][9usize] = c103;
+                        self.curv[2usize][10usize] = c104;
+                        self.curv[2usize][11usize] = c105;
+                        self.curv[2usize][12usize] = c106;
+                        self.curv[2usize][13usize] = c107;
+                        self.curv[2usize][14usize] = c108;
+                        self.curv[2usize][15usize] = c109;
+                        self.curv[2usize][16usize] = c110;
+                        self.curv[2usize][17usize] = c111;
+                        self.curv[2usize][18usize] = c112;
+                        self.curv[2usize][19usize] = c113;
+                        self.curv[2usize][20usize] = c114;
+                        self.hsum[0usize][0usize] = c899;
+                        self.hsum[1usize][0usize] = c900;
+                        self.hsum[1usize][1usize] = c901;
+                        self.hsum[2usize][0usize] = c902;
+                        self.hsum[2usize][1usize] = c903;
+                        self.hsum[2usize][2usize] = c904;
+                        self.hsum[3usize][0usize] = c905;
+                        self.hsum[3usize][1usize] = c906;
+                        self.hsum[3usize][2usize] = c907;
+                        self.hsum[3usize][3usize] = c908;
+                        self.hsum[4usize][0usize] = c909;
+                        self.hsum[4usize][1usize] = c910;
+                        self.hsum[4usize][2usize] = c911;
+                        self.hsum[4usize][3usize] = c912;
+                        self.hsum[4usize][4usize] = c913;
+                        self.hsum[5usize][0usize] = c914;
+                        self.hsum[5usize][1usize] = c915;
+                        self.hsum[5usize][2usize] = c916;
+                        self.hsum[5usize][3usize] = c917;
+                        self.hsum[5usize][4usize] = c918;
+                        self.hsum[5usize][5usize] = c919;
+                        self.gsum[0usize] = c385;
+                        self.gsum[1usize] = c393;
+                        self.gsum[2usize] = c405;
+                        self.gsum[3usize] = c421;
+                        self.gsum[4usize] = c441;
+                        self.gsum[5usize] = c465;
+                    }
+                }
+            }
+            for a in 0..6usize {
+                for b in 0..=a {
+                    qp.h[a][b] = self.hsum[a][b];
+                    qp.h[b][a] = self.hsum[a][b];
+                }
+            }
+            for a in 0..6usize {
+                qp.g[a] = self.gsum[a];
             }
         }
-        for a in 0..6usize {
-            qp.g[a] = self.gsum[a];
-        }
-    }
-    #[inline(always)]
-    fn bounds(
-        &self,
-        qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
-        reference: &ObstacleUnicycleExactReference<T>,
-        params: &ObstacleUnicycleExactParams<T>,
-    ) {
-        let p = params.scalars();
-        let uprev = reference.previous_input.to_array();
-        let lo: [T; 2usize] = [T::constant(0.0), T::constant(-1.5)];
-        let hi: [T; 2usize] = [T::constant(1.0), T::constant(1.5)];
-        for j in 0..3usize {
-            for i in 0..2usize {
-                qp.lb[j * 2usize + i] = lo[i];
-                qp.ub[j * 2usize + i] = hi[i];
-            }
-        }
-    }
-    fn increment_limits(params: &ObstacleUnicycleExactParams<T>) -> [(T, T); 2usize] {
-        let p = params.scalars();
-        let (lo, hi): ([T; 2usize], [T; 2usize]) = (
-            [
-                -<T as ::mpc_runtime::Real>::INFINITY,
-                -<T as ::mpc_runtime::Real>::INFINITY,
-            ],
-            [<T as ::mpc_runtime::Real>::INFINITY, <T as ::mpc_runtime::Real>::INFINITY],
-        );
-        ::core::array::from_fn(|i| (lo[i], hi[i]))
-    }
-    fn value_and_gradient(
-        &mut self,
-        moves: &[[T; 2usize]; 3usize],
-        state: &ObstacleUnicycleExactState<T>,
-        reference: &ObstacleUnicycleExactReference<T>,
-        params: &ObstacleUnicycleExactParams<T>,
-    ) -> Result<(T, [[T; 2usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
-        };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..15usize {
-            let (next, jac) = ObstacleUnicycleExact::linearize(
-                &self.xbar[k],
-                &moves[k.min(2usize)],
-                &p,
-            );
-            self.jac[k] = jac;
-            let (obs, obs_jac) = ObstacleUnicycleExact::observe(&next, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(5.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(5.0) * e * e;
-            finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
-                & finite(&obs_jac);
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
-            for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
-                let (value, grad) = ObstacleUnicycleExact::penalty0_gradient(
-                    &next,
-                    &p,
-                    &e,
-                );
-                cost += value;
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+            reference: &ObstacleUnicycleExactReference<T>,
+            params: &ObstacleUnicycleExactParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 2usize] = [T::constant(0.0), T::constant(-1.5)];
+            let hi: [T; 2usize] = [T::constant(1.0), T::constant(1.5)];
+            for j in 0..3usize {
                 for i in 0..2usize {
-                    g[i] += grad[i];
+                    qp.lb[j * 2usize + i] = lo[i];
+                    qp.ub[j * 2usize + i] = hi[i];
                 }
             }
-            finite_model = finite_model & finite(&g);
-            self.pen0_g[k] = g;
-            self.xbar[k + 1] = next;
         }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+        fn increment_limits(
+            params: &ObstacleUnicycleExactParams<T>,
+        ) -> [(T, T); 2usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 2usize], [T; 2usize]) = (
+                [
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                ],
+                [
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                ],
+            );
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
         }
-        let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
-        let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
-        for k in (0..15usize).rev() {
-            let obs = &self.obs[k];
-            let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
-            dy[0usize] += T::constant(10.0) * (obs[0usize] - reference.track[k][0usize]);
-            dy[1usize] += T::constant(10.0) * (obs[1usize] - reference.track[k][1usize]);
-            let c: [[T; 3usize]; 2usize] = [
-                [T::constant(1.0), T::constant(0.0), T::constant(0.0)],
-                [T::constant(0.0), T::constant(1.0), T::constant(0.0)],
-            ];
-            for o in 0..2usize {
-                for i in 0..3usize {
-                    lambda[i] += dy[o] * c[o][i];
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 2usize]; 3usize],
+            state: &ObstacleUnicycleExactState<T>,
+            reference: &ObstacleUnicycleExactReference<T>,
+            params: &ObstacleUnicycleExactParams<T>,
+        ) -> Result<(T, [[T; 2usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..15usize {
+                let (next, jac) = ObstacleUnicycleExact::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(2usize)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = ObstacleUnicycleExact::observe(&next, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(5.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(5.0) * e * e;
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+                for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
+                    let (value, grad) = ObstacleUnicycleExact::penalty0_gradient(
+                        &next,
+                        &p,
+                        &e,
+                    );
+                    cost += value;
+                    for i in 0..2usize {
+                        g[i] += grad[i];
+                    }
+                }
+                finite_model = finite_model & finite(&g);
+                self.pen0_g[k] = g;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            for k in (0..15usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+                dy[0usize]
+                    += T::constant(10.0) * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += T::constant(10.0) * (obs[1usize] - reference.track[k][1usize]);
+                let c: [[T; 3usize]; 2usize] = [
+                    [T::constant(1.0), T::constant(0.0), T::constant(0.0)],
+                    [T::constant(0.0), T::constant(1.0), T::constant(0.0)],
+                ];
+                for o in 0..2usize {
+                    for i in 0..3usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                for (i, s) in [0usize, 1usize].iter().enumerate() {
+                    lambda[*s] += self.pen0_g[k][i];
+                }
+                let b: [[T; 2usize]; 3usize] = [
+                    [self.jac[k][2usize], self.jac[k][3usize]],
+                    [self.jac[k][4usize], self.jac[k][5usize]],
+                    [T::constant(0.0), T::constant(0.1)],
+                ];
+                let m = k.min(2usize);
+                for i in 0..2usize {
+                    for r in 0..3usize {
+                        grad[m * 2usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 3usize]; 3usize] = [
+                    [T::constant(1.0), T::constant(0.0), self.jac[k][0usize]],
+                    [T::constant(0.0), T::constant(1.0), self.jac[k][1usize]],
+                    [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..3usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 2usize + 0usize]
+                    += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.1) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.1) * (moves[j][0usize] - previous);
                 }
             }
-            for (i, s) in [0usize, 1usize].iter().enumerate() {
-                lambda[*s] += self.pen0_g[k][i];
-            }
-            let b: [[T; 2usize]; 3usize] = [
-                [self.jac[k][2usize], self.jac[k][3usize]],
-                [self.jac[k][4usize], self.jac[k][5usize]],
-                [T::constant(0.0), T::constant(0.1)],
-            ];
-            let m = k.min(2usize);
-            for i in 0..2usize {
-                for r in 0..3usize {
-                    grad[m * 2usize + i] += b[r][i] * lambda[r];
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 2usize + 1usize]
+                    += T::constant(0.2) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.1) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.1) * (moves[j][1usize] - previous);
                 }
             }
-            let a: [[T; 3usize]; 3usize] = [
-                [T::constant(1.0), T::constant(0.0), self.jac[k][0usize]],
-                [T::constant(0.0), T::constant(1.0), self.jac[k][1usize]],
-                [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
-            ];
-            lambda = ::core::array::from_fn(|i| {
-                let mut s = <T as ::mpc_runtime::Real>::ZERO;
-                for r in 0..3usize {
-                    s += a[r][i] * lambda[r];
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok((
+                cost,
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    grad[j * 2usize + i]
+                })),
+            ))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 2usize]; 3usize],
+            state: &ObstacleUnicycleExactState<T>,
+            reference: &ObstacleUnicycleExactReference<T>,
+            params: &ObstacleUnicycleExactParams<T>,
+        ) -> (T, [[T; 3usize]; 15usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
+            for k in 0..15usize {
+                x = ObstacleUnicycleExact::step(&x, &moves[k.min(2usize)], &p);
+                states[k] = x;
+                let obs = ObstacleUnicycleExact::observed(&x, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(5.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(5.0) * e * e;
+                for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
+                    cost += ObstacleUnicycleExact::penalty0_value(&x, &p, &e);
                 }
-                s
-            });
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            (cost, states)
         }
-        for j in 0..3usize {
-            let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            grad[j * 2usize + 0usize]
-                += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
-                    + T::constant(0.1) * (moves[j][0usize] - previous);
-            if j > 0 {
-                grad[(j - 1) * 2usize + 0usize]
-                    -= T::constant(0.1) * (moves[j][0usize] - previous);
+        fn gauss_newton(&mut self) {
+            for k in 0..15usize {
+                for i in 6usize..16usize {
+                    self.jac[k][i] = <T as ::mpc_runtime::Real>::ZERO;
+                }
+                self.pen0_h[k] = ::mpc_runtime::__private::clip_psd::<
+                    T,
+                    2usize,
+                    3usize,
+                >(&self.pen0_h[k]);
             }
         }
-        for j in 0..3usize {
-            let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            grad[j * 2usize + 1usize]
-                += T::constant(0.2) * (moves[j][1usize] - uref[1usize])
-                    + T::constant(0.1) * (moves[j][1usize] - previous);
-            if j > 0 {
-                grad[(j - 1) * 2usize + 1usize]
-                    -= T::constant(0.1) * (moves[j][1usize] - previous);
-            }
+        fn states(&self) -> [[T; 3usize]; 15usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
         }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
-        }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
-        }
-        if !finite(&grad) {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        Ok((
-            cost,
-            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i])),
-        ))
     }
-    #[inline(always)]
-    fn predict(
-        moves: &[[T; 2usize]; 3usize],
-        state: &ObstacleUnicycleExactState<T>,
-        reference: &ObstacleUnicycleExactReference<T>,
-        params: &ObstacleUnicycleExactParams<T>,
-    ) -> (T, [[T; 3usize]; 15usize]) {
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut x = state.to_array();
-        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
-        for k in 0..15usize {
-            x = ObstacleUnicycleExact::step(&x, &moves[k.min(2usize)], &p);
-            states[k] = x;
-            let obs = ObstacleUnicycleExact::observed(&x, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(5.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(5.0) * e * e;
-            for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
-                cost += ObstacleUnicycleExact::penalty0_value(&x, &p, &e);
-            }
+    impl ObstacleUnicycleExact {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
         }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
-        }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
-        }
-        (cost, states)
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 16289usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 5238usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 1281usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = false;
     }
-    fn gauss_newton(&mut self) {
-        for k in 0..15usize {
-            for i in 6usize..16usize {
-                self.jac[k][i] = <T as ::mpc_runtime::Real>::ZERO;
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for ObstacleUnicycleExact<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private::Solver::new(
+                    ObstacleUnicycleExactKernels::default(),
+                ),
             }
-            self.pen0_h[k] = ::mpc_runtime::__private::clip_psd::<
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [ObstacleUnicycleExactInput<T>; 3usize] {
+            self.solver.moves().map(ObstacleUnicycleExactInput::from_array)
+        }
+        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        pub fn start_moves(&self) -> [ObstacleUnicycleExactInput<T>; 3usize] {
+            self.solver.start_moves().map(ObstacleUnicycleExactInput::from_array)
+        }
+        ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+        pub fn set_moves(&mut self, moves: &[ObstacleUnicycleExactInput<T>; 3usize]) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &ObstacleUnicycleExactState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &ObstacleUnicycleExactReference<T>,
+            params: &ObstacleUnicycleExactParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &ObstacleUnicycleExactState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &ObstacleUnicycleExactReference<T>,
+            params: &ObstacleUnicycleExactParams<T>,
+        ) -> T {
+            <ObstacleUnicycleExactKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
                 T,
                 2usize,
                 3usize,
-            >(&self.pen0_h[k]);
+                6usize,
+                0usize,
+            >>::predict(moves, state, reference, params)
+                .0
         }
-    }
-    fn states(&self) -> [[T; 3usize]; 15usize] {
-        ::core::array::from_fn(|k| self.xbar[k + 1])
-    }
-}
-impl ObstacleUnicycleExact {
-    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-    pub fn new() -> Self {
-        Self::default()
-    }
-    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing), counted in the macro (a penalty over an array for
-    /// one entry).
-    pub const GENERATED_OPERATIONS: usize = 16289usize;
-    /// Arithmetic operations of one adjoint gradient with the objective (the
-    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
-    pub const GRADIENT_OPERATIONS: usize = 5238usize;
-    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
-    pub const OBJECTIVE_OPERATIONS: usize = 1281usize;
-    /// Whether the condensing code is unrolled over the stages (else a loop).
-    pub const UNROLLED: bool = false;
-}
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-for ObstacleUnicycleExact<T> {
-    fn default() -> Self {
-        Self {
-            solver: ::mpc_runtime::__private::Solver::new(
-                ObstacleUnicycleExactKernels::default(),
-            ),
-        }
-    }
-}
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
-    /// Forgets the previous solution: the next solve starts cold, from zero moves.
-    pub fn reset(&mut self) {
-        self.solver.reset();
-    }
-    /// The moves of the last successful solve.
-    pub fn moves(&self) -> [ObstacleUnicycleExactInput<T>; 3usize] {
-        self.solver.moves().map(ObstacleUnicycleExactInput::from_array)
-    }
-    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
-    pub fn start_moves(&self) -> [ObstacleUnicycleExactInput<T>; 3usize] {
-        self.solver.start_moves().map(ObstacleUnicycleExactInput::from_array)
-    }
-    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
-    pub fn set_moves(&mut self, moves: &[ObstacleUnicycleExactInput<T>; 3usize]) {
-        self.solver.set_start(moves.map(|m| m.to_array()));
-    }
-    /// The QP of the last linearisation (the tests compare it with the witness's); after
-    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
-    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize> {
-        self.solver.qp()
-    }
-    /// The QP a solve would build at `moves`: the model linearised and condensed along
-    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
-    /// at the iterate before its answer when it stopped on the gradient alone).
-    /// Changes the linearisation, not the moves or the warm start.
-    pub fn qp_at(
-        &mut self,
-        state: &ObstacleUnicycleExactState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &ObstacleUnicycleExactReference<T>,
-        params: &ObstacleUnicycleExactParams<T>,
-    ) -> Result<
-        &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
-        ::mpc_runtime::mpc::SolveError,
-    > {
-        self.solver.qp_at(moves, state, reference, params)
-    }
-    /// The objective of `moves` from `state`: the cost of the declared problem with
-    /// the model simulated, the soft bounds' slacks at their smallest (the
-    /// violations), and the penalties summed over their arrays' entries.
-    pub fn objective(
-        state: &ObstacleUnicycleExactState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &ObstacleUnicycleExactReference<T>,
-        params: &ObstacleUnicycleExactParams<T>,
-    ) -> T {
-        <ObstacleUnicycleExactKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            2usize,
-            3usize,
-            6usize,
-            0usize,
-        >>::predict(moves, state, reference, params)
-            .0
-    }
-    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
-    /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack), by the adjoint: one pass simulating `moves` with
-    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
-    /// gradient back. Overwrites the controller's linearisation (not its moves).
-    pub fn objective_gradient(
-        &mut self,
-        state: &ObstacleUnicycleExactState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &ObstacleUnicycleExactReference<T>,
-        params: &ObstacleUnicycleExactParams<T>,
-    ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
-        <ObstacleUnicycleExactKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            2usize,
-            3usize,
-            6usize,
-            0usize,
-        >>::check(state, reference, params)?;
-        let (_, grad) = <ObstacleUnicycleExactKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            2usize,
-            3usize,
-            6usize,
-            0usize,
-        >>::value_and_gradient(
-            &mut self.solver.kernels,
-            moves,
-            state,
-            reference,
-            params,
-        )?;
-        let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
-        flat.copy_from_slice(grad.as_flattened());
-        Ok(flat)
-    }
-    ///Solves one step: runs up to 200 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (the exact Hessian of the objective in the moves, the model's curvature carried by second-order sensitivities, its eigenvalues floored so the QP stays convex), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance. The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    pub fn solve(
-        &mut self,
-        state: &ObstacleUnicycleExactState<T>,
-        reference: &ObstacleUnicycleExactReference<T>,
-        params: &ObstacleUnicycleExactParams<T>,
-    ) -> Result<ObstacleUnicycleExactStep<T>, ::mpc_runtime::mpc::SolveError> {
-        self.solver
-            .solve_sqp(
-                &::mpc_runtime::__private::SqpSettings {
-                    max_iter: 200usize,
-                    tol: 0.000000001f64,
-                    warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
-                },
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &ObstacleUnicycleExactState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &ObstacleUnicycleExactReference<T>,
+            params: &ObstacleUnicycleExactParams<T>,
+        ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
+            <ObstacleUnicycleExactKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                6usize,
+                0usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <ObstacleUnicycleExactKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                6usize,
+                0usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
                 state,
                 reference,
                 params,
-            )
-            .map(::mpc_runtime::__private::step)
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        ///Solves one step: runs up to 200 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (the exact Hessian of the objective in the moves, the model's curvature carried by second-order sensitivities, its eigenvalues floored so the QP stays convex), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance. The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &ObstacleUnicycleExactState<T>,
+            reference: &ObstacleUnicycleExactReference<T>,
+            params: &ObstacleUnicycleExactParams<T>,
+        ) -> Result<ObstacleUnicycleExactStep<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_sqp(
+                    &::mpc_runtime::__private::SqpSettings {
+                        max_iter: 200usize,
+                        tol: 0.000000001f64,
+                        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                    },
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private::step)
+        }
     }
-}
-#[allow(clippy::identity_op)]
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ::mpc_runtime::mpc::Controller<T>
-for ObstacleUnicycleExact<T> {
-    fn solve_flat(
-        &mut self,
-        a: &::mpc_runtime::mpc::Arguments<'_, T>,
-        decision: &mut [T],
-    ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
-        let lengths = [
-            (a.state.len(), 3usize),
-            (a.track.len(), 30usize),
-            (a.input_reference.len(), 2usize),
-            (a.previous_input.len(), 2usize),
-            (a.params.len(), 0usize),
-            (decision.len(), 6usize),
-        ];
-        if lengths.iter().any(|(got, want)| got != want) {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        let reference = ObstacleUnicycleExactReference {
-            track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
-                a.track[k * 2usize + c]
-            })),
-            input: ObstacleUnicycleExactInput::from_array(
-                ::core::array::from_fn(|i| a.input_reference[i]),
-            ),
-            previous_input: ObstacleUnicycleExactInput::from_array(
-                ::core::array::from_fn(|i| a.previous_input[i]),
-            ),
-        };
-        let state = ObstacleUnicycleExactState::from_array(
-            ::core::array::from_fn(|i| a.state[i]),
-        );
-        let mut params = ObstacleUnicycleExactParams::from_scalars(
-            ::core::array::from_fn(|i| a.params[i]),
-        );
-        if a.arrays.len() != 1usize {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        if !a.arrays[0usize].len().is_multiple_of(3usize) {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        params.obstacles.clear();
-        for e in a.arrays[0usize].chunks_exact(3usize) {
-            let entry = ObstacleUnicycleExactObstaclesEntry::from_array(
-                ::core::array::from_fn(|i| e[i]),
-            );
-            if params.obstacles.push(entry).is_err() {
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for ObstacleUnicycleExact<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 3usize),
+                (a.track.len(), 30usize),
+                (a.input_reference.len(), 2usize),
+                (a.previous_input.len(), 2usize),
+                (a.params.len(), 0usize),
+                (decision.len(), 6usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
                 return Err(::mpc_runtime::mpc::SolveError::Dimensions);
             }
-        }
-        let step = self.solve(&state, &reference, &params)?;
-        for (j, m) in step.moves.iter().enumerate() {
-            for (i, v) in m.to_array().iter().enumerate() {
-                decision[j * 2usize + i] = *v;
-            }
-        }
-        for (s, v) in step.slacks.iter().enumerate() {
-            decision[6usize + s] = *v;
-        }
-        Ok(::mpc_runtime::mpc::Outcome {
-            status: step.status,
-            iterations: step.iterations,
-            qp_iterations: step.qp_iterations,
-            kkt_residual: step.kkt_residual,
-            objective: step.objective,
-            step_length: step.step_length,
-        })
-    }
-    fn set_moves_flat(
-        &mut self,
-        moves: &[T],
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
-        if moves.len() != 6usize {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        self.solver
-            .set_start(
-                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
-                    moves[j * 2usize + i]
+            let reference = ObstacleUnicycleExactReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 2usize + c]
                 })),
+                input: ObstacleUnicycleExactInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: ObstacleUnicycleExactInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = ObstacleUnicycleExactState::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
             );
-        Ok(())
+            let mut params = ObstacleUnicycleExactParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if a.arrays.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            if !a.arrays[0usize].len().is_multiple_of(3usize) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            params.obstacles.clear();
+            for e in a.arrays[0usize].chunks_exact(3usize) {
+                let entry = ObstacleUnicycleExactObstaclesEntry::from_array(
+                    ::core::array::from_fn(|i| e[i]),
+                );
+                if params.obstacles.push(entry).is_err() {
+                    return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+                }
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 2usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[6usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 6usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 2usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn reset(&mut self) {
+            ObstacleUnicycleExact::reset(self)
+        }
     }
-    fn reset(&mut self) {
-        ObstacleUnicycleExact::reset(self)
-    }
-}
+};

@@ -21,106 +21,32 @@ pub struct Quadrotor<T = f64> {
 ///The states of [`Quadrotor`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct QuadrotorState<S = f64> {
-    #[allow(missing_docs)]
+    ///State `py`.
     pub py: S,
-    #[allow(missing_docs)]
+    ///State `pz`.
     pub pz: S,
-    #[allow(missing_docs)]
+    ///State `phi`.
     pub phi: S,
-    #[allow(missing_docs)]
+    ///State `vy`.
     pub vy: S,
-    #[allow(missing_docs)]
+    ///State `vz`.
     pub vz: S,
-    #[allow(missing_docs)]
+    ///State `omega`.
     pub omega: S,
-}
-impl<S: Copy> QuadrotorState<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 6usize] {
-        [self.py, self.pz, self.phi, self.vy, self.vz, self.omega]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 6usize]) -> Self {
-        Self {
-            py: values[0usize],
-            pz: values[1usize],
-            phi: values[2usize],
-            vy: values[3usize],
-            vz: values[4usize],
-            omega: values[5usize],
-        }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 6usize> for QuadrotorState<S> {
-    fn to_array(&self) -> [S; 6usize] {
-        QuadrotorState::to_array(self)
-    }
-    fn from_array(values: [S; 6usize]) -> Self {
-        QuadrotorState::from_array(values)
-    }
 }
 ///The inputs of [`Quadrotor`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct QuadrotorInput<S = f64> {
-    #[allow(missing_docs)]
+    ///Input `t1`.
     pub t1: S,
-    #[allow(missing_docs)]
+    ///Input `t2`.
     pub t2: S,
-}
-impl<S: Copy> QuadrotorInput<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 2usize] {
-        [self.t1, self.t2]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 2usize]) -> Self {
-        Self {
-            t1: values[0usize],
-            t2: values[1usize],
-        }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for QuadrotorInput<S> {
-    fn to_array(&self) -> [S; 2usize] {
-        QuadrotorInput::to_array(self)
-    }
-    fn from_array(values: [S; 2usize]) -> Self {
-        QuadrotorInput::from_array(values)
-    }
 }
 ///The run-time parameters of [`Quadrotor`], given at each solve.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct QuadrotorParams<S = f64> {
     #[doc(hidden)]
     pub _scalar: ::core::marker::PhantomData<S>,
-}
-impl<S: Copy + Default> Default for QuadrotorParams<S> {
-    fn default() -> Self {
-        Self {
-            _scalar: ::core::marker::PhantomData,
-        }
-    }
-}
-impl<S: Copy> QuadrotorParams<S> {
-    /// The scalar parameters in declaration order.
-    pub fn scalars(&self) -> [S; 0usize] {
-        []
-    }
-}
-impl<S: Copy + Default> QuadrotorParams<S> {
-    /// Parameters with these scalars (in declaration order) and empty arrays.
-    #[allow(unused_variables)]
-    pub fn from_scalars(values: [S; 0usize]) -> Self {
-        Self { ..Default::default() }
-    }
-}
-impl<S: ::mpc_runtime::Real> QuadrotorParams<S> {
-    /// Whether every scalar and every entry in use is finite.
-    pub fn is_finite(&self) -> bool {
-        self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
-    }
 }
 ///What [`Quadrotor`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..20`), over the columns `[py, pz, phi, vy, vz, omega]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -132,24 +58,6 @@ pub struct QuadrotorReference<S = f64> {
     /// The input applied before this step: the increments' starting point.
     pub previous_input: QuadrotorInput<S>,
 }
-impl<S: Copy + Default> Default for QuadrotorReference<S> {
-    fn default() -> Self {
-        Self {
-            track: [[S::default(); 6usize]; 20usize],
-            input: Default::default(),
-            previous_input: Default::default(),
-        }
-    }
-}
-impl<S: Copy + Default> QuadrotorReference<S> {
-    /// The same reference row at every stage.
-    pub fn constant(row: [S; 6usize]) -> Self {
-        Self {
-            track: [row; 20usize],
-            ..Default::default()
-        }
-    }
-}
 ///The answer of [`Quadrotor::solve`].
 pub type QuadrotorStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
@@ -158,594 +66,6 @@ pub type QuadrotorStep<T = f64> = ::mpc_runtime::mpc::Step<
     3usize,
     40usize,
 >;
-impl Quadrotor {
-    /// Number of states.
-    pub const STATES: usize = 6usize;
-    /// Number of inputs.
-    pub const INPUTS: usize = 2usize;
-    /// Number of scalar run-time parameters.
-    pub const PARAMS: usize = 0usize;
-    /// Prediction horizon `Np`.
-    pub const HORIZON: usize = 20usize;
-    /// Control moves `Nc` (the last one held to `Np`).
-    pub const MOVES: usize = 3usize;
-    /// Columns of the reference window.
-    pub const REFERENCE: usize = 6usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 0usize;
-    /// Slack variables (one per soft bound, side and stage).
-    pub const SLACKS: usize = 40usize;
-    /// Variables of the condensed QP: the moves, then the slacks.
-    pub const QP_VARIABLES: usize = 46usize;
-    /// General rows of the condensed QP: the soft rows, then the increment rows.
-    pub const QP_ROWS: usize = 40usize;
-    ///The declared continuous dynamics: `x' = f(x, u, p)`.
-    #[allow(unused_variables, clippy::all)]
-    pub fn dynamics<S: ::mpc_runtime::Scalar>(
-        x: &[S; 6usize],
-        u: &[S; 2usize],
-        p: &[S; 0usize],
-    ) -> [S; 6usize] {
-        let t2: S = x[2];
-        let t3: S = x[3];
-        let t4: S = x[4];
-        let t5: S = x[5];
-        let t6: S = u[0];
-        let t7: S = u[1];
-        let t8: S = t6 + t7;
-        let t14: S = -t8 * ::mpc_runtime::Scalar::sin(t2) * S::constant(2.0);
-        let t19: S = S::constant(2.0) * (t8 * ::mpc_runtime::Scalar::cos(t2))
-            - S::constant(9.81);
-        let t24: S = S::constant(0.15) * (t6 - t7) / S::constant(0.004);
-        [t3, t4, t5, t14, t19, t24]
-    }
-    /// The discrete model over one sample: the declared dynamics, discretised.
-    #[allow(unused_variables, clippy::all)]
-    pub fn step<S: ::mpc_runtime::Scalar>(
-        x: &[S; 6usize],
-        u: &[S; 2usize],
-        p: &[S; 0usize],
-    ) -> [S; 6usize] {
-        let t2: S = x[2];
-        let t3: S = x[3];
-        let t4: S = x[4];
-        let t5: S = x[5];
-        let t6: S = u[0];
-        let t7: S = u[1];
-        let t8: S = t6 + t7;
-        let t9: S = -t8;
-        let t11: S = t9 * ::mpc_runtime::Scalar::sin(t2);
-        let t19: S = S::constant(2.0) * (t8 * ::mpc_runtime::Scalar::cos(t2))
-            - S::constant(9.81);
-        let t24: S = S::constant(0.15) * (t6 - t7) / S::constant(0.004);
-        let t31: S = t2 + t5 * S::constant(0.0125);
-        let t37: S = t24 * S::constant(0.0125);
-        let t38: S = t5 + t37;
-        let t40: S = t9 * ::mpc_runtime::Scalar::sin(t31);
-        let t45: S = S::constant(2.0) * (t8 * ::mpc_runtime::Scalar::cos(t31))
-            - S::constant(9.81);
-        let t51: S = t2 + S::constant(0.0125) * t38;
-        let t57: S = t9 * ::mpc_runtime::Scalar::sin(t51);
-        let t62: S = S::constant(2.0) * (t8 * ::mpc_runtime::Scalar::cos(t51))
-            - S::constant(9.81);
-        let t68: S = t2 + S::constant(0.025) * t38;
-        let t74: S = t24 * S::constant(0.025);
-        let t101: S = t2
-            + S::constant(0.004166666666666667)
-                * (t5 + t74 + (t5 + S::constant(2.0) * (t38 + t38)));
-        let t107: S = t3
-            + S::constant(0.004166666666666667)
-                * (S::constant(2.0) * (t9 * ::mpc_runtime::Scalar::sin(t68))
-                    + (t11 * S::constant(2.0)
-                        + S::constant(2.0)
-                            * (S::constant(2.0) * t40 + S::constant(2.0) * t57)));
-        let t113: S = t4
-            + S::constant(0.004166666666666667)
-                * (S::constant(2.0) * (t8 * ::mpc_runtime::Scalar::cos(t68))
-                    - S::constant(9.81) + (t19 + S::constant(2.0) * (t45 + t62)));
-        let t118: S = S::constant(0.004166666666666667)
-            * (t24 + (t24 + S::constant(2.0) * (t24 + t24)));
-        let t119: S = t5 + t118;
-        let t121: S = t9 * ::mpc_runtime::Scalar::sin(t101);
-        let t126: S = S::constant(2.0) * (t8 * ::mpc_runtime::Scalar::cos(t101))
-            - S::constant(9.81);
-        let t132: S = t101 + S::constant(0.0125) * t119;
-        let t137: S = t37 + t119;
-        let t139: S = t9 * ::mpc_runtime::Scalar::sin(t132);
-        let t144: S = S::constant(2.0) * (t8 * ::mpc_runtime::Scalar::cos(t132))
-            - S::constant(9.81);
-        let t150: S = t101 + S::constant(0.0125) * t137;
-        let t156: S = t9 * ::mpc_runtime::Scalar::sin(t150);
-        let t161: S = S::constant(2.0) * (t8 * ::mpc_runtime::Scalar::cos(t150))
-            - S::constant(9.81);
-        let t167: S = t101 + S::constant(0.025) * t137;
-        let t185: S = x[0]
-            + (t3 + t57 * S::constant(0.05)
-                + (t3
-                    + S::constant(2.0)
-                        * (t3 + t11 * S::constant(0.025)
-                            + (t3 + S::constant(0.025) * t40))))
-                * S::constant(0.004166666666666667)
-            + S::constant(0.004166666666666667)
-                * (t107 + S::constant(0.05) * t156
-                    + (t107
-                        + S::constant(2.0)
-                            * (t107 + S::constant(0.025) * t121
-                                + (t107 + S::constant(0.025) * t139))));
-        let t191: S = x[1]
-            + S::constant(0.004166666666666667)
-                * (t4 + S::constant(0.025) * t62
-                    + (t4
-                        + S::constant(2.0)
-                            * (t4 + t19 * S::constant(0.0125)
-                                + (t4 + S::constant(0.0125) * t45))))
-            + S::constant(0.004166666666666667)
-                * (t113 + S::constant(0.025) * t161
-                    + (t113
-                        + S::constant(2.0)
-                            * (t113 + S::constant(0.0125) * t126
-                                + (t113 + S::constant(0.0125) * t144))));
-        let t197: S = t101
-            + S::constant(0.004166666666666667)
-                * (t74 + t119 + (t119 + S::constant(2.0) * (t137 + t137)));
-        let t203: S = t107
-            + S::constant(0.004166666666666667)
-                * (S::constant(2.0) * (t9 * ::mpc_runtime::Scalar::sin(t167))
-                    + (S::constant(2.0) * t121
-                        + S::constant(2.0)
-                            * (S::constant(2.0) * t139 + S::constant(2.0) * t156)));
-        let t209: S = t113
-            + S::constant(0.004166666666666667)
-                * (S::constant(2.0) * (t8 * ::mpc_runtime::Scalar::cos(t167))
-                    - S::constant(9.81) + (t126 + S::constant(2.0) * (t144 + t161)));
-        let t210: S = t118 + t119;
-        [t185, t191, t197, t203, t209, t210]
-    }
-    /// The declared outputs.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn outputs<S: ::mpc_runtime::Scalar>(
-        x: &[S; 6usize],
-        p: &[S; 0usize],
-    ) -> [S; 0usize] {
-        []
-    }
-    ///The step and its Jacobian's 16 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn linearize<S: ::mpc_runtime::Scalar>(
-        x: &[S; 6usize],
-        u: &[S; 2usize],
-        p: &[S; 0usize],
-    ) -> ([S; 6usize], [S; 16usize]) {
-        let t2: S = x[2];
-        let t3: S = x[3];
-        let t4: S = x[4];
-        let t5: S = x[5];
-        let t6: S = u[0];
-        let t7: S = u[1];
-        let t8: S = t6 + t7;
-        let t9: S = -t8;
-        let t10: S = ::mpc_runtime::Scalar::sin(t2);
-        let t11: S = t9 * t10;
-        let t15: S = ::mpc_runtime::Scalar::cos(t2);
-        let t19: S = S::constant(2.0) * (t8 * t15) - S::constant(9.81);
-        let t24: S = S::constant(0.15) * (t6 - t7) / S::constant(0.004);
-        let t31: S = t2 + t5 * S::constant(0.0125);
-        let t37: S = t24 * S::constant(0.0125);
-        let t38: S = t5 + t37;
-        let t39: S = ::mpc_runtime::Scalar::sin(t31);
-        let t40: S = t9 * t39;
-        let t42: S = ::mpc_runtime::Scalar::cos(t31);
-        let t45: S = S::constant(2.0) * (t8 * t42) - S::constant(9.81);
-        let t51: S = t2 + S::constant(0.0125) * t38;
-        let t56: S = ::mpc_runtime::Scalar::sin(t51);
-        let t57: S = t9 * t56;
-        let t59: S = ::mpc_runtime::Scalar::cos(t51);
-        let t62: S = S::constant(2.0) * (t8 * t59) - S::constant(9.81);
-        let t68: S = t2 + S::constant(0.025) * t38;
-        let t74: S = t24 * S::constant(0.025);
-        let t76: S = ::mpc_runtime::Scalar::sin(t68);
-        let t79: S = ::mpc_runtime::Scalar::cos(t68);
-        let t101: S = t2
-            + S::constant(0.004166666666666667)
-                * (t5 + t74 + (t5 + S::constant(2.0) * (t38 + t38)));
-        let t107: S = t3
-            + S::constant(0.004166666666666667)
-                * (S::constant(2.0) * (t9 * t76)
-                    + (t11 * S::constant(2.0)
-                        + S::constant(2.0)
-                            * (S::constant(2.0) * t40 + S::constant(2.0) * t57)));
-        let t113: S = t4
-            + S::constant(0.004166666666666667)
-                * (S::constant(2.0) * (t8 * t79) - S::constant(9.81)
-                    + (t19 + S::constant(2.0) * (t45 + t62)));
-        let t118: S = S::constant(0.004166666666666667)
-            * (t24 + (t24 + S::constant(2.0) * (t24 + t24)));
-        let t119: S = t5 + t118;
-        let t120: S = ::mpc_runtime::Scalar::sin(t101);
-        let t121: S = t9 * t120;
-        let t123: S = ::mpc_runtime::Scalar::cos(t101);
-        let t126: S = S::constant(2.0) * (t8 * t123) - S::constant(9.81);
-        let t132: S = t101 + S::constant(0.0125) * t119;
-        let t137: S = t37 + t119;
-        let t138: S = ::mpc_runtime::Scalar::sin(t132);
-        let t139: S = t9 * t138;
-        let t141: S = ::mpc_runtime::Scalar::cos(t132);
-        let t144: S = S::constant(2.0) * (t8 * t141) - S::constant(9.81);
-        let t150: S = t101 + S::constant(0.0125) * t137;
-        let t155: S = ::mpc_runtime::Scalar::sin(t150);
-        let t156: S = t9 * t155;
-        let t158: S = ::mpc_runtime::Scalar::cos(t150);
-        let t161: S = S::constant(2.0) * (t8 * t158) - S::constant(9.81);
-        let t167: S = t101 + S::constant(0.025) * t137;
-        let t173: S = ::mpc_runtime::Scalar::sin(t167);
-        let t176: S = ::mpc_runtime::Scalar::cos(t167);
-        let t185: S = x[0]
-            + (t3 + t57 * S::constant(0.05)
-                + (t3
-                    + S::constant(2.0)
-                        * (t3 + t11 * S::constant(0.025)
-                            + (t3 + S::constant(0.025) * t40))))
-                * S::constant(0.004166666666666667)
-            + S::constant(0.004166666666666667)
-                * (t107 + S::constant(0.05) * t156
-                    + (t107
-                        + S::constant(2.0)
-                            * (t107 + S::constant(0.025) * t121
-                                + (t107 + S::constant(0.025) * t139))));
-        let t191: S = x[1]
-            + S::constant(0.004166666666666667)
-                * (t4 + S::constant(0.025) * t62
-                    + (t4
-                        + S::constant(2.0)
-                            * (t4 + t19 * S::constant(0.0125)
-                                + (t4 + S::constant(0.0125) * t45))))
-            + S::constant(0.004166666666666667)
-                * (t113 + S::constant(0.025) * t161
-                    + (t113
-                        + S::constant(2.0)
-                            * (t113 + S::constant(0.0125) * t126
-                                + (t113 + S::constant(0.0125) * t144))));
-        let t197: S = t101
-            + S::constant(0.004166666666666667)
-                * (t74 + t119 + (t119 + S::constant(2.0) * (t137 + t137)));
-        let t203: S = t107
-            + S::constant(0.004166666666666667)
-                * (S::constant(2.0) * (t9 * t173)
-                    + (S::constant(2.0) * t121
-                        + S::constant(2.0)
-                            * (S::constant(2.0) * t139 + S::constant(2.0) * t156)));
-        let t209: S = t113
-            + S::constant(0.004166666666666667)
-                * (S::constant(2.0) * (t8 * t176) - S::constant(9.81)
-                    + (t126 + S::constant(2.0) * (t144 + t161)));
-        let t210: S = t118 + t119;
-        let t213: S = t9 * t15;
-        let t215: S = -t10;
-        let t216: S = t8 * t215;
-        let t220: S = t9 * t42;
-        let t222: S = -t39;
-        let t223: S = t8 * t222;
-        let t230: S = t9 * t59;
-        let t232: S = -t56;
-        let t233: S = t8 * t232;
-        let t242: S = -t76;
-        let t257: S = S::constant(0.004166666666666667)
-            * (S::constant(2.0) * (t9 * t79)
-                + (S::constant(2.0) * t213
-                    + S::constant(2.0)
-                        * (S::constant(2.0) * t220 + S::constant(2.0) * t230)));
-        let t262: S = S::constant(0.004166666666666667)
-            * (S::constant(2.0) * (t8 * t242)
-                + (S::constant(2.0) * t216
-                    + S::constant(2.0)
-                        * (S::constant(2.0) * t223 + S::constant(2.0) * t233)));
-        let t263: S = t9 * t123;
-        let t265: S = -t120;
-        let t266: S = t8 * t265;
-        let t277: S = t9 * t141;
-        let t279: S = -t138;
-        let t280: S = t8 * t279;
-        let t290: S = t9 * t158;
-        let t292: S = -t155;
-        let t293: S = t8 * t292;
-        let t305: S = -t173;
-        let t313: S = S::constant(0.004166666666666667)
-            * (S::constant(0.05) * t230
-                + S::constant(2.0)
-                    * (S::constant(0.025) * t213 + S::constant(0.025) * t220))
-            + S::constant(0.004166666666666667)
-                * (t257 + S::constant(0.05) * t290
-                    + (t257
-                        + S::constant(2.0)
-                            * (t257 + S::constant(0.025) * t263
-                                + (t257 + S::constant(0.025) * t277))));
-        let t319: S = S::constant(0.004166666666666667)
-            * (S::constant(0.05) * t233
-                + S::constant(2.0)
-                    * (S::constant(0.025) * t216 + S::constant(0.025) * t223))
-            + S::constant(0.004166666666666667)
-                * (t262 + S::constant(0.05) * t293
-                    + (t262
-                        + S::constant(2.0)
-                            * (t262 + S::constant(0.025) * t266
-                                + (t262 + S::constant(0.025) * t280))));
-        let t325: S = t257
-            + S::constant(0.004166666666666667)
-                * (S::constant(2.0) * (t9 * t176)
-                    + (S::constant(2.0) * t263
-                        + S::constant(2.0)
-                            * (S::constant(2.0) * t277 + S::constant(2.0) * t290)));
-        let t331: S = t262
-            + S::constant(0.004166666666666667)
-                * (S::constant(2.0) * (t8 * t305)
-                    + (S::constant(2.0) * t266
-                        + S::constant(2.0)
-                            * (S::constant(2.0) * t280 + S::constant(2.0) * t293)));
-        let t337: S = t9 * (S::constant(0.0125) * t42);
-        let t340: S = t8 * (S::constant(0.0125) * t222);
-        let t345: S = t9 * (S::constant(0.0125) * t59);
-        let t348: S = t8 * (S::constant(0.0125) * t232);
-        let t369: S = S::constant(0.004166666666666667)
-            * (S::constant(2.0) * (t9 * (S::constant(0.025) * t79))
-                + S::constant(2.0)
-                    * (S::constant(2.0) * t337 + S::constant(2.0) * t345));
-        let t373: S = S::constant(0.004166666666666667)
-            * (S::constant(2.0) * (t8 * (S::constant(0.025) * t242))
-                + S::constant(2.0)
-                    * (S::constant(2.0) * t340 + S::constant(2.0) * t348));
-        let t375: S = t9 * (S::constant(0.025) * t123);
-        let t378: S = t8 * (S::constant(0.025) * t265);
-        let t389: S = t9 * (t141 * S::constant(0.037500000000000006));
-        let t392: S = t8 * (t279 * S::constant(0.037500000000000006));
-        let t403: S = t9 * (t158 * S::constant(0.037500000000000006));
-        let t406: S = t8 * (t292 * S::constant(0.037500000000000006));
-        let t427: S = S::constant(0.004166666666666667)
-            * (S::constant(0.05) * t345 + S::constant(0.05) * t337)
-            + S::constant(0.004166666666666667)
-                * (t369 + S::constant(0.05) * t403
-                    + (t369
-                        + S::constant(2.0)
-                            * (t369 + S::constant(0.025) * t375
-                                + (t369 + S::constant(0.025) * t389))));
-        let t433: S = S::constant(0.004166666666666667)
-            * (S::constant(0.05) * t348 + S::constant(0.05) * t340)
-            + S::constant(0.004166666666666667)
-                * (t373 + S::constant(0.05) * t406
-                    + (t373
-                        + S::constant(2.0)
-                            * (t373 + S::constant(0.025) * t378
-                                + (t373 + S::constant(0.025) * t392))));
-        let t439: S = t369
-            + S::constant(0.004166666666666667)
-                * (S::constant(2.0) * (t9 * (S::constant(0.05) * t176))
-                    + (S::constant(2.0) * t375
-                        + S::constant(2.0)
-                            * (S::constant(2.0) * t389 + S::constant(2.0) * t403)));
-        let t445: S = t373
-            + S::constant(0.004166666666666667)
-                * (S::constant(2.0) * (t8 * (S::constant(0.05) * t305))
-                    + (S::constant(2.0) * t378
-                        + S::constant(2.0)
-                            * (S::constant(2.0) * t392 + S::constant(2.0) * t406)));
-        let t447: S = S::constant(2.0) * t215;
-        let t448: S = S::constant(2.0) * t15;
-        let t453: S = S::constant(2.0) * t222;
-        let t454: S = S::constant(2.0) * t42;
-        let t462: S = t9 * (t59 * S::constant(0.005859375)) - t56;
-        let t466: S = t59 + t8 * (t232 * S::constant(0.005859375));
-        let t483: S = S::constant(2.0)
-            * (S::constant(0.025) * t215 + S::constant(0.025) * t222);
-        let t487: S = S::constant(2.0)
-            * (t15 * S::constant(0.025) + S::constant(0.025) * t42);
-        let t496: S = S::constant(0.004166666666666667)
-            * (S::constant(2.0) * (t9 * (t79 * S::constant(0.01171875)) - t76)
-                + (t447 + S::constant(2.0) * (t453 + S::constant(2.0) * t462)));
-        let t501: S = S::constant(0.004166666666666667)
-            * (S::constant(2.0) * (t79 + t8 * (t242 * S::constant(0.01171875)))
-                + (t448 + S::constant(2.0) * (t454 + S::constant(2.0) * t466)));
-        let t508: S = t9 * (t123 * S::constant(0.01171875)) - t120;
-        let t512: S = t123 + t8 * (t265 * S::constant(0.01171875));
-        let t526: S = t9 * (t141 * S::constant(0.0234375)) - t138;
-        let t530: S = t141 + t8 * (t279 * S::constant(0.0234375));
-        let t544: S = t9 * (t158 * S::constant(0.029296875)) - t155;
-        let t548: S = t158 + t8 * (t292 * S::constant(0.029296875));
-        let t573: S = S::constant(0.004166666666666667)
-            * (S::constant(0.05) * t462 + t483)
-            + S::constant(0.004166666666666667)
-                * (t496 + S::constant(0.05) * t544
-                    + (t496
-                        + S::constant(2.0)
-                            * (t496 + S::constant(0.025) * t508
-                                + (t496 + S::constant(0.025) * t526))));
-        let t579: S = S::constant(0.004166666666666667)
-            * (S::constant(0.05) * t466 + t487)
-            + S::constant(0.004166666666666667)
-                * (t501 + S::constant(0.05) * t548
-                    + (t501
-                        + S::constant(2.0)
-                            * (t501 + S::constant(0.025) * t512
-                                + (t501 + S::constant(0.025) * t530))));
-        let t588: S = t496
-            + S::constant(0.004166666666666667)
-                * (S::constant(2.0) * (t9 * (t176 * S::constant(0.046875)) - t173)
-                    + (S::constant(2.0) * t508
-                        + S::constant(2.0)
-                            * (S::constant(2.0) * t526 + S::constant(2.0) * t544)));
-        let t594: S = t501
-            + S::constant(0.004166666666666667)
-                * (S::constant(2.0) * (t176 + t8 * (t305 * S::constant(0.046875)))
-                    + (S::constant(2.0) * t512
-                        + S::constant(2.0)
-                            * (S::constant(2.0) * t530 + S::constant(2.0) * t548)));
-        let t601: S = t9 * (t59 * S::constant(-0.005859375)) - t56;
-        let t605: S = t59 + t8 * (t232 * S::constant(-0.005859375));
-        let t629: S = S::constant(0.004166666666666667)
-            * (S::constant(2.0) * (t9 * (t79 * S::constant(-0.01171875)) - t76)
-                + (t447 + S::constant(2.0) * (t453 + S::constant(2.0) * t601)));
-        let t634: S = S::constant(0.004166666666666667)
-            * (S::constant(2.0) * (t79 + t8 * (t242 * S::constant(-0.01171875)))
-                + (t448 + S::constant(2.0) * (t454 + S::constant(2.0) * t605)));
-        let t641: S = t9 * (t123 * S::constant(-0.01171875)) - t120;
-        let t645: S = t123 + t8 * (t265 * S::constant(-0.01171875));
-        let t659: S = t9 * (t141 * S::constant(-0.0234375)) - t138;
-        let t663: S = t141 + t8 * (t279 * S::constant(-0.0234375));
-        let t677: S = t9 * (t158 * S::constant(-0.029296875)) - t155;
-        let t681: S = t158 + t8 * (t292 * S::constant(-0.029296875));
-        let t706: S = S::constant(0.004166666666666667)
-            * (t483 + S::constant(0.05) * t601)
-            + S::constant(0.004166666666666667)
-                * (t629 + S::constant(0.05) * t677
-                    + (t629
-                        + S::constant(2.0)
-                            * (t629 + S::constant(0.025) * t641
-                                + (t629 + S::constant(0.025) * t659))));
-        let t712: S = S::constant(0.004166666666666667)
-            * (t487 + S::constant(0.05) * t605)
-            + S::constant(0.004166666666666667)
-                * (t634 + S::constant(0.05) * t681
-                    + (t634
-                        + S::constant(2.0)
-                            * (t634 + S::constant(0.025) * t645
-                                + (t634 + S::constant(0.025) * t663))));
-        let t721: S = t629
-            + S::constant(0.004166666666666667)
-                * (S::constant(2.0) * (t9 * (t176 * S::constant(-0.046875)) - t173)
-                    + (S::constant(2.0) * t641
-                        + S::constant(2.0)
-                            * (S::constant(2.0) * t659 + S::constant(2.0) * t677)));
-        let t727: S = t634
-            + S::constant(0.004166666666666667)
-                * (S::constant(2.0) * (t176 + t8 * (t305 * S::constant(-0.046875)))
-                    + (S::constant(2.0) * t645
-                        + S::constant(2.0)
-                            * (S::constant(2.0) * t663 + S::constant(2.0) * t681)));
-        (
-            [t185, t191, t197, t203, t209, t210],
-            [
-                t313,
-                t427,
-                t319,
-                t433,
-                t325,
-                t439,
-                t331,
-                t445,
-                t573,
-                t706,
-                t579,
-                t712,
-                t588,
-                t721,
-                t594,
-                t727,
-            ],
-        )
-    }
-    ///The 6 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn observe<S: ::mpc_runtime::Scalar>(
-        x: &[S; 6usize],
-        p: &[S; 0usize],
-    ) -> ([S; 6usize], [S; 0usize]) {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        let t2: S = x[2];
-        let t3: S = x[3];
-        let t4: S = x[4];
-        let t5: S = x[5];
-        ([t0, t1, t2, t3, t4, t5], [])
-    }
-    /// The observed quantities alone (what the objective needs).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn observed<S: ::mpc_runtime::Scalar>(
-        x: &[S; 6usize],
-        p: &[S; 0usize],
-    ) -> [S; 6usize] {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        let t2: S = x[2];
-        let t3: S = x[3];
-        let t4: S = x[4];
-        let t5: S = x[5];
-        [t0, t1, t2, t3, t4, t5]
-    }
-}
-impl<T> ::mpc_runtime::mpc::Model for Quadrotor<T> {
-    const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
-        name: "Quadrotor",
-        states: &["py", "pz", "phi", "vy", "vz", "omega"],
-        inputs: &["t1", "t2"],
-        params: &[],
-        outputs: &[],
-        prediction: 20usize,
-        control: 3usize,
-        reference: &[
-            ::mpc_runtime::mpc::Quantity::State(0usize),
-            ::mpc_runtime::mpc::Quantity::State(1usize),
-            ::mpc_runtime::mpc::Quantity::State(2usize),
-            ::mpc_runtime::mpc::Quantity::State(3usize),
-            ::mpc_runtime::mpc::Quantity::State(4usize),
-            ::mpc_runtime::mpc::Quantity::State(5usize),
-        ],
-        track: &[
-            (::mpc_runtime::mpc::Quantity::State(0usize), 20f64),
-            (::mpc_runtime::mpc::Quantity::State(1usize), 20f64),
-            (::mpc_runtime::mpc::Quantity::State(2usize), 1f64),
-        ],
-        terminal: &[
-            (::mpc_runtime::mpc::Quantity::State(3usize), 5f64),
-            (::mpc_runtime::mpc::Quantity::State(4usize), 5f64),
-            (::mpc_runtime::mpc::Quantity::State(5usize), 1f64),
-        ],
-        input_weight: &[0.05f64, 0.05f64],
-        input_rate_weight: &[0f64, 0f64],
-        bounds: &[
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
-                lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
-                upper: ::mpc_runtime::mpc::Limit::Constant(4f64),
-                soft: None,
-            },
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
-                lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
-                upper: ::mpc_runtime::mpc::Limit::Constant(4f64),
-                soft: None,
-            },
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::State(2usize),
-                lower: ::mpc_runtime::mpc::Limit::Constant(-0.6f64),
-                upper: ::mpc_runtime::mpc::Limit::Constant(0.6f64),
-                soft: Some(100f64),
-            },
-        ],
-        penalties: &[],
-        arrays: &[],
-        mode: ::mpc_runtime::mpc::Mode::Rti,
-        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
-    };
-    fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
-        let x: [S; 6usize] = ::core::array::from_fn(|i| x[i]);
-        let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
-        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-        next.copy_from_slice(&Quadrotor::step(&x, &u, &p));
-    }
-    fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
-        let x: [S; 6usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-        y.copy_from_slice(&Quadrotor::outputs(&x, &p));
-    }
-    #[allow(unused_variables)]
-    fn penalty<S: ::mpc_runtime::Scalar>(j: usize, x: &[S], p: &[S], entry: &[S]) -> S {
-        let x: [S; 6usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-        panic!("{} has no penalty {j}", "Quadrotor")
-    }
-}
 ///The kernels of [`Quadrotor`]'s problem and their workspace.
 #[derive(Clone, Debug)]
 struct QuadrotorKernels<T> {
@@ -758,431 +78,869 @@ struct QuadrotorKernels<T> {
     hsum: [[T; 6usize]; 6usize],
     gsum: [T; 6usize],
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for QuadrotorKernels<T> {
-    fn default() -> Self {
-        Self {
-            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 21usize],
-            jac: [[<T as ::mpc_runtime::Real>::ZERO; 16usize]; 20usize],
-            obs: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 20usize],
-            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
-            offset: [<T as ::mpc_runtime::Real>::ZERO; 40usize],
-            sens: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
-            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
-            gsum: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
-        }
-    }
-}
 #[allow(clippy::all, unused_variables, unused_mut)]
-impl<
-    T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-> ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 46usize, 40usize>
-for QuadrotorKernels<T> {
-    type State = QuadrotorState<T>;
-    type Reference = QuadrotorReference<T>;
-    type Params = QuadrotorParams<T>;
-    type States = [[T; 6usize]; 20usize];
-    const LINEARIZATION_OPERATIONS: usize = Quadrotor::GENERATED_OPERATIONS;
-    const GRADIENT_OPERATIONS: usize = Quadrotor::GRADIENT_OPERATIONS;
-    const OBJECTIVE_OPERATIONS: usize = Quadrotor::OBJECTIVE_OPERATIONS;
-    fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 46usize, 40usize>) {
-        for k in 0..20usize {
-            let (v, r) = (6usize + 0usize + k, 0usize + k);
-            qp.h[v][v] = T::constant(2.0);
-            qp.g[v] = T::constant(100.0);
-            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            qp.a[r][v] = T::constant(1.0);
+const _: () = {
+    impl<S: Copy> QuadrotorState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 6usize] {
+            [self.py, self.pz, self.phi, self.vy, self.vz, self.omega]
         }
-        for k in 0..20usize {
-            let (v, r) = (6usize + 20usize + k, 20usize + k);
-            qp.h[v][v] = T::constant(2.0);
-            qp.g[v] = T::constant(100.0);
-            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            qp.a[r][v] = T::constant(-1.0);
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 6usize]) -> Self {
+            Self {
+                py: values[0usize],
+                pz: values[1usize],
+                phi: values[2usize],
+                vy: values[3usize],
+                vz: values[4usize],
+                omega: values[5usize],
+            }
         }
     }
-    fn check(
-        state: &QuadrotorState<T>,
-        reference: &QuadrotorReference<T>,
-        params: &QuadrotorParams<T>,
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
-        use ::mpc_runtime::mpc::{Argument, SolveError};
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
-        if !finite(&state.to_array()) {
-            return Err(SolveError::NonFinite(Argument::State));
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 6usize> for QuadrotorState<S> {
+        fn to_array(&self) -> [S; 6usize] {
+            QuadrotorState::to_array(self)
         }
-        if !reference.track.iter().all(|r| finite(r))
-            || !finite(&reference.input.to_array())
-        {
-            return Err(SolveError::NonFinite(Argument::Reference));
+        fn from_array(values: [S; 6usize]) -> Self {
+            QuadrotorState::from_array(values)
         }
-        if !finite(&reference.previous_input.to_array()) {
-            return Err(SolveError::NonFinite(Argument::PreviousInput));
-        }
-        if !params.is_finite() {
-            return Err(SolveError::NonFinite(Argument::Params));
-        }
-        Ok(())
     }
-    #[inline(always)]
-    fn linearize(
-        &mut self,
-        moves: &[[T; 2usize]; 3usize],
-        state: &QuadrotorState<T>,
-        reference: &QuadrotorReference<T>,
-        params: &QuadrotorParams<T>,
-    ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+    impl<S: Copy> QuadrotorInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 2usize] {
+            [self.t1, self.t2]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 2usize]) -> Self {
+            Self {
+                t1: values[0usize],
+                t2: values[1usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for QuadrotorInput<S> {
+        fn to_array(&self) -> [S; 2usize] {
+            QuadrotorInput::to_array(self)
+        }
+        fn from_array(values: [S; 2usize]) -> Self {
+            QuadrotorInput::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for QuadrotorParams<S> {
+        fn default() -> Self {
+            Self {
+                _scalar: ::core::marker::PhantomData,
+            }
+        }
+    }
+    impl<S: Copy> QuadrotorParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 0usize] {
+            []
+        }
+    }
+    impl<S: Copy + Default> QuadrotorParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 0usize]) -> Self {
+            Self { ..Default::default() }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> QuadrotorParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for QuadrotorReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 6usize]; 20usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> QuadrotorReference<S> {
+        /// The same reference row at every stage.
+        pub fn constant(row: [S; 6usize]) -> Self {
+            Self {
+                track: [row; 20usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl Quadrotor {
+        /// Number of states.
+        pub const STATES: usize = 6usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 2usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 20usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 3usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 6usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 0usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 40usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 46usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 40usize;
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 6usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 6usize] {
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t4: S = x[4];
+            let t5: S = x[5];
+            let t6: S = u[0];
+            let t7: S = u[1];
+            let t8: S = t6 + t7;
+            let t14: S = -t8 * ::mpc_runtime::Scalar::sin(t2) * S::constant(2.0);
+            let t19: S = S::constant(2.0) * (t8 * ::mpc_runtime::Scalar::cos(t2))
+                - S::constant(9.81);
+            let t24: S = S::constant(0.15) * (t6 - t7) / S::constant(0.004);
+            [t3, t4, t5, t14, t19, t24]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 6usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 6usize] {
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t4: S = x[4];
+            let t5: S = x[5];
+            let t6: S = u[0];
+            let t7: S = u[1];
+            let t8: S = t6 + t7;
+            let t9: S = -t8;
+            let t11: S = t9 * ::mpc_runtime::Scalar::sin(t2);
+            let t19: S = S::constant(2.0) * (t8 * ::mpc_runtime::Scalar::cos(t2))
+                - S::constant(9.81);
+            let t24: S = S::constant(0.15) * (t6 - t7) / S::constant(0.004);
+            let t31: S = t2 + t5 * S::constant(0.0125);
+            let t37: S = t24 * S::constant(0.0125);
+            let t38: S = t5 + t37;
+            let t40: S = t9 * ::mpc_runtime::Scalar::sin(t31);
+            let t45: S = S::constant(2.0) * (t8 * ::mpc_runtime::Scalar::cos(t31))
+                - S::constant(9.81);
+            let t51: S = t2 + S::constant(0.0125) * t38;
+            let t57: S = t9 * ::mpc_runtime::Scalar::sin(t51);
+            let t62: S = S::constant(2.0) * (t8 * ::mpc_runtime::Scalar::cos(t51))
+                - S::constant(9.81);
+            let t68: S = t2 + S::constant(0.025) * t38;
+            let t74: S = t24 * S::constant(0.025);
+            let t101: S = t2
+                + S::constant(0.004166666666666667)
+                    * (t5 + t74 + (t5 + S::constant(2.0) * (t38 + t38)));
+            let t107: S = t3
+                + S::constant(0.004166666666666667)
+                    * (S::constant(2.0) * (t9 * ::mpc_runtime::Scalar::sin(t68))
+                        + (t11 * S::constant(2.0)
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t40 + S::constant(2.0) * t57)));
+            let t113: S = t4
+                + S::constant(0.004166666666666667)
+                    * (S::constant(2.0) * (t8 * ::mpc_runtime::Scalar::cos(t68))
+                        - S::constant(9.81) + (t19 + S::constant(2.0) * (t45 + t62)));
+            let t118: S = S::constant(0.004166666666666667)
+                * (t24 + (t24 + S::constant(2.0) * (t24 + t24)));
+            let t119: S = t5 + t118;
+            let t121: S = t9 * ::mpc_runtime::Scalar::sin(t101);
+            let t126: S = S::constant(2.0) * (t8 * ::mpc_runtime::Scalar::cos(t101))
+                - S::constant(9.81);
+            let t132: S = t101 + S::constant(0.0125) * t119;
+            let t137: S = t37 + t119;
+            let t139: S = t9 * ::mpc_runtime::Scalar::sin(t132);
+            let t144: S = S::constant(2.0) * (t8 * ::mpc_runtime::Scalar::cos(t132))
+                - S::constant(9.81);
+            let t150: S = t101 + S::constant(0.0125) * t137;
+            let t156: S = t9 * ::mpc_runtime::Scalar::sin(t150);
+            let t161: S = S::constant(2.0) * (t8 * ::mpc_runtime::Scalar::cos(t150))
+                - S::constant(9.81);
+            let t167: S = t101 + S::constant(0.025) * t137;
+            let t185: S = x[0]
+                + (t3 + t57 * S::constant(0.05)
+                    + (t3
+                        + S::constant(2.0)
+                            * (t3 + t11 * S::constant(0.025)
+                                + (t3 + S::constant(0.025) * t40))))
+                    * S::constant(0.004166666666666667)
+                + S::constant(0.004166666666666667)
+                    * (t107 + S::constant(0.05) * t156
+                        + (t107
+                            + S::constant(2.0)
+                                * (t107 + S::constant(0.025) * t121
+                                    + (t107 + S::constant(0.025) * t139))));
+            let t191: S = x[1]
+                + S::constant(0.004166666666666667)
+                    * (t4 + S::constant(0.025) * t62
+                        + (t4
+                            + S::constant(2.0)
+                                * (t4 + t19 * S::constant(0.0125)
+                                    + (t4 + S::constant(0.0125) * t45))))
+                + S::constant(0.004166666666666667)
+                    * (t113 + S::constant(0.025) * t161
+                        + (t113
+                            + S::constant(2.0)
+                                * (t113 + S::constant(0.0125) * t126
+                                    + (t113 + S::constant(0.0125) * t144))));
+            let t197: S = t101
+                + S::constant(0.004166666666666667)
+                    * (t74 + t119 + (t119 + S::constant(2.0) * (t137 + t137)));
+            let t203: S = t107
+                + S::constant(0.004166666666666667)
+                    * (S::constant(2.0) * (t9 * ::mpc_runtime::Scalar::sin(t167))
+                        + (S::constant(2.0) * t121
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t139 + S::constant(2.0) * t156)));
+            let t209: S = t113
+                + S::constant(0.004166666666666667)
+                    * (S::constant(2.0) * (t8 * ::mpc_runtime::Scalar::cos(t167))
+                        - S::constant(9.81) + (t126 + S::constant(2.0) * (t144 + t161)));
+            let t210: S = t118 + t119;
+            [t185, t191, t197, t203, t209, t210]
+        }
+        /// The declared outputs.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 6usize],
+            p: &[S; 0usize],
+        ) -> [S; 0usize] {
+            []
+        }
+        ///The step and its Jacobian's 16 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 6usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> ([S; 6usize], [S; 16usize]) {
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t4: S = x[4];
+            let t5: S = x[5];
+            let t6: S = u[0];
+            let t7: S = u[1];
+            let t8: S = t6 + t7;
+            let t9: S = -t8;
+            let t10: S = ::mpc_runtime::Scalar::sin(t2);
+            let t11: S = t9 * t10;
+            let t15: S = ::mpc_runtime::Scalar::cos(t2);
+            let t19: S = S::constant(2.0) * (t8 * t15) - S::constant(9.81);
+            let t24: S = S::constant(0.15) * (t6 - t7) / S::constant(0.004);
+            let t31: S = t2 + t5 * S::constant(0.0125);
+            let t37: S = t24 * S::constant(0.0125);
+            let t38: S = t5 + t37;
+            let t39: S = ::mpc_runtime::Scalar::sin(t31);
+            let t40: S = t9 * t39;
+            let t42: S = ::mpc_runtime::Scalar::cos(t31);
+            let t45: S = S::constant(2.0) * (t8 * t42) - S::constant(9.81);
+            let t51: S = t2 + S::constant(0.0125) * t38;
+            let t56: S = ::mpc_runtime::Scalar::sin(t51);
+            let t57: S = t9 * t56;
+            let t59: S = ::mpc_runtime::Scalar::cos(t51);
+            let t62: S = S::constant(2.0) * (t8 * t59) - S::constant(9.81);
+            let t68: S = t2 + S::constant(0.025) * t38;
+            let t74: S = t24 * S::constant(0.025);
+            let t76: S = ::mpc_runtime::Scalar::sin(t68);
+            let t79: S = ::mpc_runtime::Scalar::cos(t68);
+            let t101: S = t2
+                + S::constant(0.004166666666666667)
+                    * (t5 + t74 + (t5 + S::constant(2.0) * (t38 + t38)));
+            let t107: S = t3
+                + S::constant(0.004166666666666667)
+                    * (S::constant(2.0) * (t9 * t76)
+                        + (t11 * S::constant(2.0)
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t40 + S::constant(2.0) * t57)));
+            let t113: S = t4
+                + S::constant(0.004166666666666667)
+                    * (S::constant(2.0) * (t8 * t79) - S::constant(9.81)
+                        + (t19 + S::constant(2.0) * (t45 + t62)));
+            let t118: S = S::constant(0.004166666666666667)
+                * (t24 + (t24 + S::constant(2.0) * (t24 + t24)));
+            let t119: S = t5 + t118;
+            let t120: S = ::mpc_runtime::Scalar::sin(t101);
+            let t121: S = t9 * t120;
+            let t123: S = ::mpc_runtime::Scalar::cos(t101);
+            let t126: S = S::constant(2.0) * (t8 * t123) - S::constant(9.81);
+            let t132: S = t101 + S::constant(0.0125) * t119;
+            let t137: S = t37 + t119;
+            let t138: S = ::mpc_runtime::Scalar::sin(t132);
+            let t139: S = t9 * t138;
+            let t141: S = ::mpc_runtime::Scalar::cos(t132);
+            let t144: S = S::constant(2.0) * (t8 * t141) - S::constant(9.81);
+            let t150: S = t101 + S::constant(0.0125) * t137;
+            let t155: S = ::mpc_runtime::Scalar::sin(t150);
+            let t156: S = t9 * t155;
+            let t158: S = ::mpc_runtime::Scalar::cos(t150);
+            let t161: S = S::constant(2.0) * (t8 * t158) - S::constant(9.81);
+            let t167: S = t101 + S::constant(0.025) * t137;
+            let t173: S = ::mpc_runtime::Scalar::sin(t167);
+            let t176: S = ::mpc_runtime::Scalar::cos(t167);
+            let t185: S = x[0]
+                + (t3 + t57 * S::constant(0.05)
+                    + (t3
+                        + S::constant(2.0)
+                            * (t3 + t11 * S::constant(0.025)
+                                + (t3 + S::constant(0.025) * t40))))
+                    * S::constant(0.004166666666666667)
+                + S::constant(0.004166666666666667)
+                    * (t107 + S::constant(0.05) * t156
+                        + (t107
+                            + S::constant(2.0)
+                                * (t107 + S::constant(0.025) * t121
+                                    + (t107 + S::constant(0.025) * t139))));
+            let t191: S = x[1]
+                + S::constant(0.004166666666666667)
+                    * (t4 + S::constant(0.025) * t62
+                        + (t4
+                            + S::constant(2.0)
+                                * (t4 + t19 * S::constant(0.0125)
+                                    + (t4 + S::constant(0.0125) * t45))))
+                + S::constant(0.004166666666666667)
+                    * (t113 + S::constant(0.025) * t161
+                        + (t113
+                            + S::constant(2.0)
+                                * (t113 + S::constant(0.0125) * t126
+                                    + (t113 + S::constant(0.0125) * t144))));
+            let t197: S = t101
+                + S::constant(0.004166666666666667)
+                    * (t74 + t119 + (t119 + S::constant(2.0) * (t137 + t137)));
+            let t203: S = t107
+                + S::constant(0.004166666666666667)
+                    * (S::constant(2.0) * (t9 * t173)
+                        + (S::constant(2.0) * t121
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t139 + S::constant(2.0) * t156)));
+            let t209: S = t113
+                + S::constant(0.004166666666666667)
+                    * (S::constant(2.0) * (t8 * t176) - S::constant(9.81)
+                        + (t126 + S::constant(2.0) * (t144 + t161)));
+            let t210: S = t118 + t119;
+            let t213: S = t9 * t15;
+            let t215: S = -t10;
+            let t216: S = t8 * t215;
+            let t220: S = t9 * t42;
+            let t222: S = -t39;
+            let t223: S = t8 * t222;
+            let t230: S = t9 * t59;
+            let t232: S = -t56;
+            let t233: S = t8 * t232;
+            let t242: S = -t76;
+            let t257: S = S::constant(0.004166666666666667)
+                * (S::constant(2.0) * (t9 * t79)
+                    + (S::constant(2.0) * t213
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t220 + S::constant(2.0) * t230)));
+            let t262: S = S::constant(0.004166666666666667)
+                * (S::constant(2.0) * (t8 * t242)
+                    + (S::constant(2.0) * t216
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t223 + S::constant(2.0) * t233)));
+            let t263: S = t9 * t123;
+            let t265: S = -t120;
+            let t266: S = t8 * t265;
+            let t277: S = t9 * t141;
+            let t279: S = -t138;
+            let t280: S = t8 * t279;
+            let t290: S = t9 * t158;
+            let t292: S = -t155;
+            let t293: S = t8 * t292;
+            let t305: S = -t173;
+            let t313: S = S::constant(0.004166666666666667)
+                * (S::constant(0.05) * t230
+                    + S::constant(2.0)
+                        * (S::constant(0.025) * t213 + S::constant(0.025) * t220))
+                + S::constant(0.004166666666666667)
+                    * (t257 + S::constant(0.05) * t290
+                        + (t257
+                            + S::constant(2.0)
+                                * (t257 + S::constant(0.025) * t263
+                                    + (t257 + S::constant(0.025) * t277))));
+            let t319: S = S::constant(0.004166666666666667)
+                * (S::constant(0.05) * t233
+                    + S::constant(2.0)
+                        * (S::constant(0.025) * t216 + S::constant(0.025) * t223))
+                + S::constant(0.004166666666666667)
+                    * (t262 + S::constant(0.05) * t293
+                        + (t262
+                            + S::constant(2.0)
+                                * (t262 + S::constant(0.025) * t266
+                                    + (t262 + S::constant(0.025) * t280))));
+            let t325: S = t257
+                + S::constant(0.004166666666666667)
+                    * (S::constant(2.0) * (t9 * t176)
+                        + (S::constant(2.0) * t263
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t277 + S::constant(2.0) * t290)));
+            let t331: S = t262
+                + S::constant(0.004166666666666667)
+                    * (S::constant(2.0) * (t8 * t305)
+                        + (S::constant(2.0) * t266
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t280 + S::constant(2.0) * t293)));
+            let t337: S = t9 * (S::constant(0.0125) * t42);
+            let t340: S = t8 * (S::constant(0.0125) * t222);
+            let t345: S = t9 * (S::constant(0.0125) * t59);
+            let t348: S = t8 * (S::constant(0.0125) * t232);
+            let t369: S = S::constant(0.004166666666666667)
+                * (S::constant(2.0) * (t9 * (S::constant(0.025) * t79))
+                    + S::constant(2.0)
+                        * (S::constant(2.0) * t337 + S::constant(2.0) * t345));
+            let t373: S = S::constant(0.004166666666666667)
+                * (S::constant(2.0) * (t8 * (S::constant(0.025) * t242))
+                    + S::constant(2.0)
+                        * (S::constant(2.0) * t340 + S::constant(2.0) * t348));
+            let t375: S = t9 * (S::constant(0.025) * t123);
+            let t378: S = t8 * (S::constant(0.025) * t265);
+            let t389: S = t9 * (t141 * S::constant(0.037500000000000006));
+            let t392: S = t8 * (t279 * S::constant(0.037500000000000006));
+            let t403: S = t9 * (t158 * S::constant(0.037500000000000006));
+            let t406: S = t8 * (t292 * S::constant(0.037500000000000006));
+            let t427: S = S::constant(0.004166666666666667)
+                * (S::constant(0.05) * t345 + S::constant(0.05) * t337)
+                + S::constant(0.004166666666666667)
+                    * (t369 + S::constant(0.05) * t403
+                        + (t369
+                            + S::constant(2.0)
+                                * (t369 + S::constant(0.025) * t375
+                                    + (t369 + S::constant(0.025) * t389))));
+            let t433: S = S::constant(0.004166666666666667)
+                * (S::constant(0.05) * t348 + S::constant(0.05) * t340)
+                + S::constant(0.004166666666666667)
+                    * (t373 + S::constant(0.05) * t406
+                        + (t373
+                            + S::constant(2.0)
+                                * (t373 + S::constant(0.025) * t378
+                                    + (t373 + S::constant(0.025) * t392))));
+            let t439: S = t369
+                + S::constant(0.004166666666666667)
+                    * (S::constant(2.0) * (t9 * (S::constant(0.05) * t176))
+                        + (S::constant(2.0) * t375
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t389 + S::constant(2.0) * t403)));
+            let t445: S = t373
+                + S::constant(0.004166666666666667)
+                    * (S::constant(2.0) * (t8 * (S::constant(0.05) * t305))
+                        + (S::constant(2.0) * t378
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t392 + S::constant(2.0) * t406)));
+            let t447: S = S::constant(2.0) * t215;
+            let t448: S = S::constant(2.0) * t15;
+            let t453: S = S::constant(2.0) * t222;
+            let t454: S = S::constant(2.0) * t42;
+            let t462: S = t9 * (t59 * S::constant(0.005859375)) - t56;
+            let t466: S = t59 + t8 * (t232 * S::constant(0.005859375));
+            let t483: S = S::constant(2.0)
+                * (S::constant(0.025) * t215 + S::constant(0.025) * t222);
+            let t487: S = S::constant(2.0)
+                * (t15 * S::constant(0.025) + S::constant(0.025) * t42);
+            let t496: S = S::constant(0.004166666666666667)
+                * (S::constant(2.0) * (t9 * (t79 * S::constant(0.01171875)) - t76)
+                    + (t447 + S::constant(2.0) * (t453 + S::constant(2.0) * t462)));
+            let t501: S = S::constant(0.004166666666666667)
+                * (S::constant(2.0) * (t79 + t8 * (t242 * S::constant(0.01171875)))
+                    + (t448 + S::constant(2.0) * (t454 + S::constant(2.0) * t466)));
+            let t508: S = t9 * (t123 * S::constant(0.01171875)) - t120;
+            let t512: S = t123 + t8 * (t265 * S::constant(0.01171875));
+            let t526: S = t9 * (t141 * S::constant(0.0234375)) - t138;
+            let t530: S = t141 + t8 * (t279 * S::constant(0.0234375));
+            let t544: S = t9 * (t158 * S::constant(0.029296875)) - t155;
+            let t548: S = t158 + t8 * (t292 * S::constant(0.029296875));
+            let t573: S = S::constant(0.004166666666666667)
+                * (S::constant(0.05) * t462 + t483)
+                + S::constant(0.004166666666666667)
+                    * (t496 + S::constant(0.05) * t544
+                        + (t496
+                            + S::constant(2.0)
+                                * (t496 + S::constant(0.025) * t508
+                                    + (t496 + S::constant(0.025) * t526))));
+            let t579: S = S::constant(0.004166666666666667)
+                * (S::constant(0.05) * t466 + t487)
+                + S::constant(0.004166666666666667)
+                    * (t501 + S::constant(0.05) * t548
+                        + (t501
+                            + S::constant(2.0)
+                                * (t501 + S::constant(0.025) * t512
+                                    + (t501 + S::constant(0.025) * t530))));
+            let t588: S = t496
+                + S::constant(0.004166666666666667)
+                    * (S::constant(2.0) * (t9 * (t176 * S::constant(0.046875)) - t173)
+                        + (S::constant(2.0) * t508
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t526 + S::constant(2.0) * t544)));
+            let t594: S = t501
+                + S::constant(0.004166666666666667)
+                    * (S::constant(2.0) * (t176 + t8 * (t305 * S::constant(0.046875)))
+                        + (S::constant(2.0) * t512
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t530 + S::constant(2.0) * t548)));
+            let t601: S = t9 * (t59 * S::constant(-0.005859375)) - t56;
+            let t605: S = t59 + t8 * (t232 * S::constant(-0.005859375));
+            let t629: S = S::constant(0.004166666666666667)
+                * (S::constant(2.0) * (t9 * (t79 * S::constant(-0.01171875)) - t76)
+                    + (t447 + S::constant(2.0) * (t453 + S::constant(2.0) * t601)));
+            let t634: S = S::constant(0.004166666666666667)
+                * (S::constant(2.0) * (t79 + t8 * (t242 * S::constant(-0.01171875)))
+                    + (t448 + S::constant(2.0) * (t454 + S::constant(2.0) * t605)));
+            let t641: S = t9 * (t123 * S::constant(-0.01171875)) - t120;
+            let t645: S = t123 + t8 * (t265 * S::constant(-0.01171875));
+            let t659: S = t9 * (t141 * S::constant(-0.0234375)) - t138;
+            let t663: S = t141 + t8 * (t279 * S::constant(-0.0234375));
+            let t677: S = t9 * (t158 * S::constant(-0.029296875)) - t155;
+            let t681: S = t158 + t8 * (t292 * S::constant(-0.029296875));
+            let t706: S = S::constant(0.004166666666666667)
+                * (t483 + S::constant(0.05) * t601)
+                + S::constant(0.004166666666666667)
+                    * (t629 + S::constant(0.05) * t677
+                        + (t629
+                            + S::constant(2.0)
+                                * (t629 + S::constant(0.025) * t641
+                                    + (t629 + S::constant(0.025) * t659))));
+            let t712: S = S::constant(0.004166666666666667)
+                * (t487 + S::constant(0.05) * t605)
+                + S::constant(0.004166666666666667)
+                    * (t634 + S::constant(0.05) * t681
+                        + (t634
+                            + S::constant(2.0)
+                                * (t634 + S::constant(0.025) * t645
+                                    + (t634 + S::constant(0.025) * t663))));
+            let t721: S = t629
+                + S::constant(0.004166666666666667)
+                    * (S::constant(2.0) * (t9 * (t176 * S::constant(-0.046875)) - t173)
+                        + (S::constant(2.0) * t641
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t659 + S::constant(2.0) * t677)));
+            let t727: S = t634
+                + S::constant(0.004166666666666667)
+                    * (S::constant(2.0) * (t176 + t8 * (t305 * S::constant(-0.046875)))
+                        + (S::constant(2.0) * t645
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t663 + S::constant(2.0) * t681)));
+            (
+                [t185, t191, t197, t203, t209, t210],
+                [
+                    t313,
+                    t427,
+                    t319,
+                    t433,
+                    t325,
+                    t439,
+                    t331,
+                    t445,
+                    t573,
+                    t706,
+                    t579,
+                    t712,
+                    t588,
+                    t721,
+                    t594,
+                    t727,
+                ],
+            )
+        }
+        ///The 6 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 6usize],
+            p: &[S; 0usize],
+        ) -> ([S; 6usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t4: S = x[4];
+            let t5: S = x[5];
+            ([t0, t1, t2, t3, t4, t5], [])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 6usize],
+            p: &[S; 0usize],
+        ) -> [S; 6usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t4: S = x[4];
+            let t5: S = x[5];
+            [t0, t1, t2, t3, t4, t5]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for Quadrotor<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "Quadrotor",
+            states: &["py", "pz", "phi", "vy", "vz", "omega"],
+            inputs: &["t1", "t2"],
+            params: &[],
+            outputs: &[],
+            prediction: 20usize,
+            control: 3usize,
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::State(0usize),
+                ::mpc_runtime::mpc::Quantity::State(1usize),
+                ::mpc_runtime::mpc::Quantity::State(2usize),
+                ::mpc_runtime::mpc::Quantity::State(3usize),
+                ::mpc_runtime::mpc::Quantity::State(4usize),
+                ::mpc_runtime::mpc::Quantity::State(5usize),
+            ],
+            track: &[
+                (::mpc_runtime::mpc::Quantity::State(0usize), 20f64),
+                (::mpc_runtime::mpc::Quantity::State(1usize), 20f64),
+                (::mpc_runtime::mpc::Quantity::State(2usize), 1f64),
+            ],
+            terminal: &[
+                (::mpc_runtime::mpc::Quantity::State(3usize), 5f64),
+                (::mpc_runtime::mpc::Quantity::State(4usize), 5f64),
+                (::mpc_runtime::mpc::Quantity::State(5usize), 1f64),
+            ],
+            input_weight: &[0.05f64, 0.05f64],
+            input_rate_weight: &[0f64, 0f64],
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(4f64),
+                    soft: None,
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(4f64),
+                    soft: None,
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::State(2usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-0.6f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(0.6f64),
+                    soft: Some(100f64),
+                },
+            ],
+            penalties: &[],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Rti,
+            warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
         };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..20usize {
-            let u = moves[k.min(2usize)];
-            let (next, jac) = Quadrotor::linearize(&self.xbar[k], &u, &p);
-            finite_model = finite_model & finite(&jac);
-            self.jac[k] = jac;
-            let (obs, obs_jac) = Quadrotor::observe(&next, &p);
-            finite_model = finite_model & finite(&next) & finite(&obs)
-                & finite(&obs_jac);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(20.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(20.0) * e * e;
-            let e = obs[2usize] - reference.track[k][2usize];
-            cost += T::constant(1.0) * e * e;
-            let v = T::constant(-0.6) - obs[2usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
-            }
-            let v = obs[2usize] - T::constant(0.6);
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
-            }
-            if k == 19usize {
-                let e = obs[3usize] - reference.track[k][3usize];
-                cost += T::constant(5.0) * e * e;
-                let e = obs[4usize] - reference.track[k][4usize];
-                cost += T::constant(5.0) * e * e;
-                let e = obs[5usize] - reference.track[k][5usize];
-                cost += T::constant(1.0) * e * e;
-            }
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            self.xbar[k + 1] = next;
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 6usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&Quadrotor::step(&x, &u, &p));
         }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.05) * e * e + T::constant(0.0) * d * d;
+        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+            let x: [S; 6usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&Quadrotor::outputs(&x, &p));
         }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost += T::constant(0.05) * e * e + T::constant(0.0) * d * d;
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 6usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            panic!("{} has no penalty {j}", "Quadrotor")
         }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        Ok(cost)
     }
-    #[inline(always)]
-    fn condense(
-        &mut self,
-        qp: &mut ::mpc_runtime::qp::QpProblem<T, 46usize, 40usize>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &QuadrotorReference<T>,
-    ) {
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        {
-            let c13: T = uref[0] * T::constant(-0.1);
-            let c14: T = uref[1] * T::constant(-0.1);
-            let c16: T = c13 + moves[0][0] * T::constant(0.1);
-            let c18: T = c14 + moves[0][1] * T::constant(0.1);
-            let c20: T = c13 + moves[1][0] * T::constant(0.1);
-            let c22: T = c14 + moves[1][1] * T::constant(0.1);
-            let c24: T = c13 + moves[2][0] * T::constant(0.1);
-            let c26: T = c14 + moves[2][1] * T::constant(0.1);
-            self.gsum[0usize] = c16;
-            self.gsum[1usize] = c18;
-            self.gsum[2usize] = c20;
-            self.gsum[3usize] = c22;
-            self.gsum[4usize] = c24;
-            self.gsum[5usize] = c26;
-        }
-        self.hsum[0usize][0usize] = T::constant(0.1);
-        self.hsum[1usize][0usize] = T::constant(0.0);
-        self.hsum[1usize][1usize] = T::constant(0.1);
-        self.hsum[2usize][0usize] = T::constant(0.0);
-        self.hsum[2usize][1usize] = T::constant(0.0);
-        self.hsum[2usize][2usize] = T::constant(0.1);
-        self.hsum[3usize][0usize] = T::constant(0.0);
-        self.hsum[3usize][1usize] = T::constant(0.0);
-        self.hsum[3usize][2usize] = T::constant(0.0);
-        self.hsum[3usize][3usize] = T::constant(0.1);
-        self.hsum[4usize][0usize] = T::constant(0.0);
-        self.hsum[4usize][1usize] = T::constant(0.0);
-        self.hsum[4usize][2usize] = T::constant(0.0);
-        self.hsum[4usize][3usize] = T::constant(0.0);
-        self.hsum[4usize][4usize] = T::constant(0.1);
-        self.hsum[5usize][0usize] = T::constant(0.0);
-        self.hsum[5usize][1usize] = T::constant(0.0);
-        self.hsum[5usize][2usize] = T::constant(0.0);
-        self.hsum[5usize][3usize] = T::constant(0.0);
-        self.hsum[5usize][4usize] = T::constant(0.0);
-        self.hsum[5usize][5usize] = T::constant(0.1);
-        self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize];
-        for k in 0..19usize {
-            {
-                let c19: T = self.sens[2][0];
-                let c20: T = self.sens[2][1];
-                let c21: T = self.sens[2][2];
-                let c22: T = self.sens[2][3];
-                let c23: T = self.sens[2][4];
-                let c24: T = self.sens[2][5];
-                let c25: T = self.sens[3][0];
-                let c26: T = self.sens[3][1];
-                let c27: T = self.sens[3][2];
-                let c28: T = self.sens[3][3];
-                let c29: T = self.sens[3][4];
-                let c30: T = self.sens[3][5];
-                let c31: T = self.sens[4][0];
-                let c32: T = self.sens[4][1];
-                let c33: T = self.sens[4][2];
-                let c34: T = self.sens[4][3];
-                let c35: T = self.sens[4][4];
-                let c36: T = self.sens[4][5];
-                let c37: T = self.sens[5][0];
-                let c38: T = self.sens[5][1];
-                let c39: T = self.sens[5][2];
-                let c40: T = self.sens[5][3];
-                let c41: T = self.sens[5][4];
-                let c42: T = self.sens[5][5];
-                let c70: T = if k.min(2) == 0 {
-                    <T as ::mpc_runtime::Real>::ONE
-                } else {
-                    <T as ::mpc_runtime::Real>::ZERO
-                };
-                let c71: T = if k.min(2) == 1 {
-                    <T as ::mpc_runtime::Real>::ONE
-                } else {
-                    <T as ::mpc_runtime::Real>::ZERO
-                };
-                let c72: T = if k.min(2) == 2 {
-                    <T as ::mpc_runtime::Real>::ONE
-                } else {
-                    <T as ::mpc_runtime::Real>::ZERO
-                };
-                let c74: T = self.jac[k][0];
-                let c76: T = self.jac[k][1];
-                let c77: T = self.jac[k][2];
-                let c78: T = self.jac[k][3];
-                let c79: T = self.jac[k][4];
-                let c80: T = self.jac[k][5];
-                let c81: T = self.jac[k][6];
-                let c82: T = self.jac[k][7];
-                let c83: T = self.jac[k][8];
-                let c84: T = self.jac[k][9];
-                let c85: T = self.jac[k][10];
-                let c86: T = self.jac[k][11];
-                let c89: T = self.jac[k][12];
-                let c90: T = self.jac[k][13];
-                let c91: T = self.jac[k][14];
-                let c92: T = self.jac[k][15];
-                let c97: T = self.obs[k][2];
-                let c114: T = self.sens[0][0] + c19 * c74 + c25 * T::constant(0.05)
-                    + c37 * c76 + c70 * c83;
-                let c122: T = self.sens[0][1] + c20 * c74 + c26 * T::constant(0.05)
-                    + c38 * c76 + c70 * c84;
-                let c130: T = self.sens[0][2] + c21 * c74 + c27 * T::constant(0.05)
-                    + c39 * c76 + c71 * c83;
-                let c138: T = self.sens[0][3] + c22 * c74 + c28 * T::constant(0.05)
-                    + c40 * c76 + c71 * c84;
-                let c146: T = self.sens[0][4] + c23 * c74 + c29 * T::constant(0.05)
-                    + c41 * c76 + c72 * c83;
-                let c154: T = self.sens[0][5] + c24 * c74 + c30 * T::constant(0.05)
-                    + c42 * c76 + c72 * c84;
-                let c162: T = self.sens[1][0] + c19 * c77 + c31 * T::constant(0.05)
-                    + c37 * c78 + c70 * c85;
-                let c170: T = self.sens[1][1] + c20 * c77 + c32 * T::constant(0.05)
-                    + c38 * c78 + c70 * c86;
-                let c178: T = self.sens[1][2] + c21 * c77 + c33 * T::constant(0.05)
-                    + c39 * c78 + c71 * c85;
-                let c186: T = self.sens[1][3] + c22 * c77 + c34 * T::constant(0.05)
-                    + c40 * c78 + c71 * c86;
-                let c194: T = self.sens[1][4] + c23 * c77 + c35 * T::constant(0.05)
-                    + c41 * c78 + c72 * c85;
-                let c202: T = self.sens[1][5] + c24 * c77 + c36 * T::constant(0.05)
-                    + c42 * c78 + c72 * c86;
-                let c206: T = c19 + c37 * T::constant(0.05)
-                    + c70 * T::constant(0.046875);
-                let c210: T = c20 + c38 * T::constant(0.05)
-                    + c70 * T::constant(-0.046875);
-                let c214: T = c21 + c39 * T::constant(0.05)
-                    + c71 * T::constant(0.046875);
-                let c218: T = c22 + c40 * T::constant(0.05)
-                    + c71 * T::constant(-0.046875);
-                let c222: T = c23 + c41 * T::constant(0.05)
-                    + c72 * T::constant(0.046875);
-                let c226: T = c24 + c42 * T::constant(0.05)
-                    + c72 * T::constant(-0.046875);
-                let c232: T = c25 + c19 * c79 + c37 * c80 + c70 * c89;
-                let c238: T = c26 + c20 * c79 + c38 * c80 + c70 * c90;
-                let c244: T = c27 + c21 * c79 + c39 * c80 + c71 * c89;
-                let c250: T = c28 + c22 * c79 + c40 * c80 + c71 * c90;
-                let c256: T = c29 + c23 * c79 + c41 * c80 + c72 * c89;
-                let c262: T = c30 + c24 * c79 + c42 * c80 + c72 * c90;
-                let c268: T = c31 + c19 * c81 + c37 * c82 + c70 * c91;
-                let c274: T = c32 + c20 * c81 + c38 * c82 + c70 * c92;
-                let c280: T = c33 + c21 * c81 + c39 * c82 + c71 * c91;
-                let c286: T = c34 + c22 * c81 + c40 * c82 + c71 * c92;
-                let c292: T = c35 + c23 * c81 + c41 * c82 + c72 * c91;
-                let c298: T = c36 + c24 * c81 + c42 * c82 + c72 * c92;
-                let c300: T = c37 + c70 * T::constant(1.875);
-                let c302: T = c38 + c70 * T::constant(-1.875);
-                let c304: T = c39 + c71 * T::constant(1.875);
-                let c306: T = c40 + c71 * T::constant(-1.875);
-                let c308: T = c41 + c72 * T::constant(1.875);
-                let c310: T = c42 + c72 * T::constant(-1.875);
-                let c346: T = c97 - moves[0][0] * c206 - moves[0][1] * c210
-                    - moves[1][0] * c214 - moves[1][1] * c218 - moves[2][0] * c222
-                    - moves[2][1] * c226;
-                let c383: T = self.obs[k][0] - reference.track[k][0];
-                let c385: T = c114 * T::constant(40.0);
-                let c390: T = c122 * T::constant(40.0);
-                let c397: T = c130 * T::constant(40.0);
-                let c406: T = c138 * T::constant(40.0);
-                let c417: T = c146 * T::constant(40.0);
-                let c430: T = c154 * T::constant(40.0);
-                let c445: T = self.obs[k][1] - reference.track[k][1];
-                let c446: T = c162 * T::constant(40.0);
-                let c451: T = c170 * T::constant(40.0);
-                let c458: T = c178 * T::constant(40.0);
-                let c467: T = c186 * T::constant(40.0);
-                let c478: T = c194 * T::constant(40.0);
-                let c491: T = c202 * T::constant(40.0);
-                let c506: T = c97 - reference.track[k][2];
-                let c508: T = c206 * T::constant(2.0);
-                let c510: T = self.gsum[0] + c383 * c385 + c445 * c446 + c506 * c508;
-                let c512: T = self.hsum[0][0] + c114 * c385 + c162 * c446 + c206 * c508;
-                let c513: T = c210 * T::constant(2.0);
-                let c515: T = self.gsum[1] + c383 * c390 + c445 * c451 + c506 * c513;
-                let c517: T = self.hsum[1][0] + c114 * c390 + c162 * c451 + c206 * c513;
-                let c519: T = self.hsum[1][1] + c122 * c390 + c170 * c451 + c210 * c513;
-                let c520: T = c214 * T::constant(2.0);
-                let c522: T = self.gsum[2] + c383 * c397 + c445 * c458 + c506 * c520;
-                let c524: T = self.hsum[2][0] + c114 * c397 + c162 * c458 + c206 * c520;
-                let c526: T = self.hsum[2][1] + c122 * c397 + c170 * c458 + c210 * c520;
-                let c528: T = self.hsum[2][2] + c130 * c397 + c178 * c458 + c214 * c520;
-                let c529: T = c218 * T::constant(2.0);
-                let c531: T = self.gsum[3] + c383 * c406 + c445 * c467 + c506 * c529;
-                let c533: T = self.hsum[3][0] + c114 * c406 + c162 * c467 + c206 * c529;
-                let c535: T = self.hsum[3][1] + c122 * c406 + c170 * c467 + c210 * c529;
-                let c537: T = self.hsum[3][2] + c130 * c406 + c178 * c467 + c214 * c529;
-                let c539: T = self.hsum[3][3] + c138 * c406 + c186 * c467 + c218 * c529;
-                let c540: T = c222 * T::constant(2.0);
-                let c542: T = self.gsum[4] + c383 * c417 + c445 * c478 + c506 * c540;
-                let c544: T = self.hsum[4][0] + c114 * c417 + c162 * c478 + c206 * c540;
-                let c546: T = self.hsum[4][1] + c122 * c417 + c170 * c478 + c210 * c540;
-                let c548: T = self.hsum[4][2] + c130 * c417 + c178 * c478 + c214 * c540;
-                let c550: T = self.hsum[4][3] + c138 * c417 + c186 * c478 + c218 * c540;
-                let c552: T = self.hsum[4][4] + c146 * c417 + c194 * c478 + c222 * c540;
-                let c553: T = c226 * T::constant(2.0);
-                let c555: T = self.gsum[5] + c383 * c430 + c445 * c491 + c506 * c553;
-                let c557: T = self.hsum[5][0] + c114 * c430 + c162 * c491 + c206 * c553;
-                let c559: T = self.hsum[5][1] + c122 * c430 + c170 * c491 + c210 * c553;
-                let c561: T = self.hsum[5][2] + c130 * c430 + c178 * c491 + c214 * c553;
-                let c563: T = self.hsum[5][3] + c138 * c430 + c186 * c491 + c218 * c553;
-                let c565: T = self.hsum[5][4] + c146 * c430 + c194 * c491 + c222 * c553;
-                let c567: T = self.hsum[5][5] + c154 * c430 + c202 * c491 + c226 * c553;
-                self.sens[0usize][0usize] = c114;
-                self.sens[0usize][1usize] = c122;
-                self.sens[0usize][2usize] = c130;
-                self.sens[0usize][3usize] = c138;
-                self.sens[0usize][4usize] = c146;
-                self.sens[0usize][5usize] = c154;
-                self.sens[1usize][0usize] = c162;
-                self.sens[1usize][1usize] = c170;
-                self.sens[1usize][2usize] = c178;
-                self.sens[1usize][3usize] = c186;
-                self.sens[1usize][4usize] = c194;
-                self.sens[1usize][5usize] = c202;
-                self.sens[2usize][0usize] = c206;
-                self.sens[2usize][1usize] = c210;
-                self.sens[2usize][2usize] = c214;
-                self.sens[2usize][3usize] = c218;
-                self.sens[2usize][4usize] = c222;
-                self.sens[2usize][5usize] = c226;
-                self.sens[3usize][0usize] = c232;
-                self.sens[3usize][1usize] = c238;
-                self.sens[3usize][2usize] = c244;
-                self.sens[3usize][3usize] = c250;
-                self.sens[3usize][4usize] = c256;
-                self.sens[3usize][5usize] = c262;
-                self.sens[4usize][0usize] = c268;
-                self.sens[4usize][1usize] = c274;
-                self.sens[4usize][2usize] = c280;
-                self.sens[4usize][3usize] = c286;
-                self.sens[4usize][4usize] = c292;
-                self.sens[4usize][5usize] = c298;
-                self.sens[5usize][0usize] = c300;
-                self.sens[5usize][1usize] = c302;
-                self.sens[5usize][2usize] = c304;
-                self.sens[5usize][3usize] = c306;
-                self.sens[5usize][4usize] = c308;
-                self.sens[5usize][5usize] = c310;
-                self.hsum[0usize][0usize] = c512;
-                self.hsum[1usize][0usize] = c517;
-                self.hsum[1usize][1usize] = c519;
-                self.hsum[2usize][0usize] = c524;
-                self.hsum[2usize][1usize] = c526;
-                self.hsum[2usize][2usize] = c528;
-                self.hsum[3usize][0usize] = c533;
-                self.hsum[3usize][1usize] = c535;
-                self.hsum[3usize][2usize] = c537;
-                self.hsum[3usize][3usize] = c539;
-                self.hsum[4usize][0usize] = c544;
-                self.hsum[4usize][1usize] = c546;
-                self.hsum[4usize][2usize] = c548;
-                self.hsum[4usize][3usize] = c550;
-                self.hsum[4usize][4usize] = c552;
-                self.hsum[5usize][0usize] = c557;
-                self.hsum[5usize][1usize] = c559;
-                self.hsum[5usize][2usize] = c561;
-                self.hsum[5usize][3usize] = c563;
-                self.hsum[5usize][4usize] = c565;
-                self.hsum[5usize][5usize] = c567;
-                self.gsum[0usize] = c510;
-                self.gsum[1usize] = c515;
-                self.gsum[2usize] = c522;
-                self.gsum[3usize] = c531;
-                self.gsum[4usize] = c542;
-                self.gsum[5usize] = c555;
-                qp.a[0 + k][0] = c206;
-                qp.a[0 + k][1] = c210;
-                qp.a[0 + k][2] = c214;
-                qp.a[0 + k][3] = c218;
-                qp.a[0 + k][4] = c222;
-                qp.a[0 + k][5] = c226;
-                self.offset[0 + k] = c346;
-                qp.a[20 + k][0] = c206;
-                qp.a[20 + k][1] = c210;
-                qp.a[20 + k][2] = c214;
-                qp.a[20 + k][3] = c218;
-                qp.a[20 + k][4] = c222;
-                qp.a[20 + k][5] = c226;
-                self.offset[20 + k] = c346;
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for QuadrotorKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 21usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 16usize]; 20usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 20usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
+                offset: [<T as ::mpc_runtime::Real>::ZERO; 40usize],
+                sens: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
+                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
+                gsum: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
             }
         }
-        {
-            let k: usize = 19usize;
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 46usize, 40usize>
+    for QuadrotorKernels<T> {
+        type State = QuadrotorState<T>;
+        type Reference = QuadrotorReference<T>;
+        type Params = QuadrotorParams<T>;
+        type States = [[T; 6usize]; 20usize];
+        const LINEARIZATION_OPERATIONS: usize = Quadrotor::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = Quadrotor::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = Quadrotor::OBJECTIVE_OPERATIONS;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 46usize, 40usize>) {
+            for k in 0..20usize {
+                let (v, r) = (6usize + 0usize + k, 0usize + k);
+                qp.h[v][v] = T::constant(2.0);
+                qp.g[v] = T::constant(100.0);
+                qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+                qp.a[r][v] = T::constant(1.0);
+            }
+            for k in 0..20usize {
+                let (v, r) = (6usize + 20usize + k, 20usize + k);
+                qp.h[v][v] = T::constant(2.0);
+                qp.g[v] = T::constant(100.0);
+                qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+                qp.a[r][v] = T::constant(-1.0);
+            }
+        }
+        fn check(
+            state: &QuadrotorState<T>,
+            reference: &QuadrotorReference<T>,
+            params: &QuadrotorParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
             {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 2usize]; 3usize],
+            state: &QuadrotorState<T>,
+            reference: &QuadrotorReference<T>,
+            params: &QuadrotorParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..20usize {
+                let u = moves[k.min(2usize)];
+                let (next, jac) = Quadrotor::linearize(&self.xbar[k], &u, &p);
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+                let (obs, obs_jac) = Quadrotor::observe(&next, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(20.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(20.0) * e * e;
+                let e = obs[2usize] - reference.track[k][2usize];
+                cost += T::constant(1.0) * e * e;
+                let v = T::constant(-0.6) - obs[2usize];
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
+                }
+                let v = obs[2usize] - T::constant(0.6);
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
+                }
+                if k == 19usize {
+                    let e = obs[3usize] - reference.track[k][3usize];
+                    cost += T::constant(5.0) * e * e;
+                    let e = obs[4usize] - reference.track[k][4usize];
+                    cost += T::constant(5.0) * e * e;
+                    let e = obs[5usize] - reference.track[k][5usize];
+                    cost += T::constant(1.0) * e * e;
+                }
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.05) * e * e + T::constant(0.0) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.05) * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 46usize, 40usize>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &QuadrotorReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c13: T = uref[0] * T::constant(-0.1);
+                let c14: T = uref[1] * T::constant(-0.1);
+                let c16: T = c13 + moves[0][0] * T::constant(0.1);
+                let c18: T = c14 + moves[0][1] * T::constant(0.1);
+                let c20: T = c13 + moves[1][0] * T::constant(0.1);
+                let c22: T = c14 + moves[1][1] * T::constant(0.1);
+                let c24: T = c13 + moves[2][0] * T::constant(0.1);
+                let c26: T = c14 + moves[2][1] * T::constant(0.1);
+                self.gsum[0usize] = c16;
+                self.gsum[1usize] = c18;
+                self.gsum[2usize] = c20;
+                self.gsum[3usize] = c22;
+                self.gsum[4usize] = c24;
+                self.gsum[5usize] = c26;
+            }
+            self.hsum[0usize][0usize] = T::constant(0.1);
+            self.hsum[1usize][0usize] = T::constant(0.0);
+            self.hsum[1usize][1usize] = T::constant(0.1);
+            self.hsum[2usize][0usize] = T::constant(0.0);
+            self.hsum[2usize][1usize] = T::constant(0.0);
+            self.hsum[2usize][2usize] = T::constant(0.1);
+            self.hsum[3usize][0usize] = T::constant(0.0);
+            self.hsum[3usize][1usize] = T::constant(0.0);
+            self.hsum[3usize][2usize] = T::constant(0.0);
+            self.hsum[3usize][3usize] = T::constant(0.1);
+            self.hsum[4usize][0usize] = T::constant(0.0);
+            self.hsum[4usize][1usize] = T::constant(0.0);
+            self.hsum[4usize][2usize] = T::constant(0.0);
+            self.hsum[4usize][3usize] = T::constant(0.0);
+            self.hsum[4usize][4usize] = T::constant(0.1);
+            self.hsum[5usize][0usize] = T::constant(0.0);
+            self.hsum[5usize][1usize] = T::constant(0.0);
+            self.hsum[5usize][2usize] = T::constant(0.0);
+            self.hsum[5usize][3usize] = T::constant(0.0);
+            self.hsum[5usize][4usize] = T::constant(0.0);
+            self.hsum[5usize][5usize] = T::constant(0.1);
+            self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize];
+            for k in 0..19usize {
                 {
                     let c19: T = self.sens[2][0];
                     let c20: T = self.sens[2][1];
@@ -1313,86 +1071,59 @@ for QuadrotorKernels<T> {
                     let c491: T = c202 * T::constant(40.0);
                     let c506: T = c97 - reference.track[k][2];
                     let c508: T = c206 * T::constant(2.0);
+                    let c510: T = self.gsum[0] + c383 * c385 + c445 * c446 + c506 * c508;
+                    let c512: T = self.hsum[0][0] + c114 * c385 + c162 * c446
+                        + c206 * c508;
                     let c513: T = c210 * T::constant(2.0);
+                    let c515: T = self.gsum[1] + c383 * c390 + c445 * c451 + c506 * c513;
+                    let c517: T = self.hsum[1][0] + c114 * c390 + c162 * c451
+                        + c206 * c513;
+                    let c519: T = self.hsum[1][1] + c122 * c390 + c170 * c451
+                        + c210 * c513;
                     let c520: T = c214 * T::constant(2.0);
+                    let c522: T = self.gsum[2] + c383 * c397 + c445 * c458 + c506 * c520;
+                    let c524: T = self.hsum[2][0] + c114 * c397 + c162 * c458
+                        + c206 * c520;
+                    let c526: T = self.hsum[2][1] + c122 * c397 + c170 * c458
+                        + c210 * c520;
+                    let c528: T = self.hsum[2][2] + c130 * c397 + c178 * c458
+                        + c214 * c520;
                     let c529: T = c218 * T::constant(2.0);
+                    let c531: T = self.gsum[3] + c383 * c406 + c445 * c467 + c506 * c529;
+                    let c533: T = self.hsum[3][0] + c114 * c406 + c162 * c467
+                        + c206 * c529;
+                    let c535: T = self.hsum[3][1] + c122 * c406 + c170 * c467
+                        + c210 * c529;
+                    let c537: T = self.hsum[3][2] + c130 * c406 + c178 * c467
+                        + c214 * c529;
+                    let c539: T = self.hsum[3][3] + c138 * c406 + c186 * c467
+                        + c218 * c529;
                     let c540: T = c222 * T::constant(2.0);
+                    let c542: T = self.gsum[4] + c383 * c417 + c445 * c478 + c506 * c540;
+                    let c544: T = self.hsum[4][0] + c114 * c417 + c162 * c478
+                        + c206 * c540;
+                    let c546: T = self.hsum[4][1] + c122 * c417 + c170 * c478
+                        + c210 * c540;
+                    let c548: T = self.hsum[4][2] + c130 * c417 + c178 * c478
+                        + c214 * c540;
+                    let c550: T = self.hsum[4][3] + c138 * c417 + c186 * c478
+                        + c218 * c540;
+                    let c552: T = self.hsum[4][4] + c146 * c417 + c194 * c478
+                        + c222 * c540;
                     let c553: T = c226 * T::constant(2.0);
-                    let c568: T = self.obs[k][3] - reference.track[k][3];
-                    let c570: T = c232 * T::constant(10.0);
-                    let c575: T = c238 * T::constant(10.0);
-                    let c582: T = c244 * T::constant(10.0);
-                    let c591: T = c250 * T::constant(10.0);
-                    let c602: T = c256 * T::constant(10.0);
-                    let c615: T = c262 * T::constant(10.0);
-                    let c630: T = self.obs[k][4] - reference.track[k][4];
-                    let c631: T = c268 * T::constant(10.0);
-                    let c636: T = c274 * T::constant(10.0);
-                    let c643: T = c280 * T::constant(10.0);
-                    let c652: T = c286 * T::constant(10.0);
-                    let c663: T = c292 * T::constant(10.0);
-                    let c676: T = c298 * T::constant(10.0);
-                    let c691: T = self.obs[k][5] - reference.track[k][5];
-                    let c692: T = c300 * T::constant(2.0);
-                    let c694: T = self.gsum[0] + c383 * c385 + c445 * c446 + c506 * c508
-                        + c568 * c570 + c630 * c631 + c691 * c692;
-                    let c696: T = self.hsum[0][0] + c114 * c385 + c162 * c446
-                        + c206 * c508 + c232 * c570 + c268 * c631 + c300 * c692;
-                    let c697: T = c302 * T::constant(2.0);
-                    let c699: T = self.gsum[1] + c383 * c390 + c445 * c451 + c506 * c513
-                        + c568 * c575 + c630 * c636 + c691 * c697;
-                    let c701: T = self.hsum[1][0] + c114 * c390 + c162 * c451
-                        + c206 * c513 + c232 * c575 + c268 * c636 + c300 * c697;
-                    let c703: T = self.hsum[1][1] + c122 * c390 + c170 * c451
-                        + c210 * c513 + c238 * c575 + c274 * c636 + c302 * c697;
-                    let c704: T = c304 * T::constant(2.0);
-                    let c706: T = self.gsum[2] + c383 * c397 + c445 * c458 + c506 * c520
-                        + c568 * c582 + c630 * c643 + c691 * c704;
-                    let c708: T = self.hsum[2][0] + c114 * c397 + c162 * c458
-                        + c206 * c520 + c232 * c582 + c268 * c643 + c300 * c704;
-                    let c710: T = self.hsum[2][1] + c122 * c397 + c170 * c458
-                        + c210 * c520 + c238 * c582 + c274 * c643 + c302 * c704;
-                    let c712: T = self.hsum[2][2] + c130 * c397 + c178 * c458
-                        + c214 * c520 + c244 * c582 + c280 * c643 + c304 * c704;
-                    let c713: T = c306 * T::constant(2.0);
-                    let c715: T = self.gsum[3] + c383 * c406 + c445 * c467 + c506 * c529
-                        + c568 * c591 + c630 * c652 + c691 * c713;
-                    let c717: T = self.hsum[3][0] + c114 * c406 + c162 * c467
-                        + c206 * c529 + c232 * c591 + c268 * c652 + c300 * c713;
-                    let c719: T = self.hsum[3][1] + c122 * c406 + c170 * c467
-                        + c210 * c529 + c238 * c591 + c274 * c652 + c302 * c713;
-                    let c721: T = self.hsum[3][2] + c130 * c406 + c178 * c467
-                        + c214 * c529 + c244 * c591 + c280 * c652 + c304 * c713;
-                    let c723: T = self.hsum[3][3] + c138 * c406 + c186 * c467
-                        + c218 * c529 + c250 * c591 + c286 * c652 + c306 * c713;
-                    let c724: T = c308 * T::constant(2.0);
-                    let c726: T = self.gsum[4] + c383 * c417 + c445 * c478 + c506 * c540
-                        + c568 * c602 + c630 * c663 + c691 * c724;
-                    let c728: T = self.hsum[4][0] + c114 * c417 + c162 * c478
-                        + c206 * c540 + c232 * c602 + c268 * c663 + c300 * c724;
-                    let c730: T = self.hsum[4][1] + c122 * c417 + c170 * c478
-                        + c210 * c540 + c238 * c602 + c274 * c663 + c302 * c724;
-                    let c732: T = self.hsum[4][2] + c130 * c417 + c178 * c478
-                        + c214 * c540 + c244 * c602 + c280 * c663 + c304 * c724;
-                    let c734: T = self.hsum[4][3] + c138 * c417 + c186 * c478
-                        + c218 * c540 + c250 * c602 + c286 * c663 + c306 * c724;
-                    let c736: T = self.hsum[4][4] + c146 * c417 + c194 * c478
-                        + c222 * c540 + c256 * c602 + c292 * c663 + c308 * c724;
-                    let c737: T = c310 * T::constant(2.0);
-                    let c739: T = self.gsum[5] + c383 * c430 + c445 * c491 + c506 * c553
-                        + c568 * c615 + c630 * c676 + c691 * c737;
-                    let c741: T = self.hsum[5][0] + c114 * c430 + c162 * c491
-                        + c206 * c553 + c232 * c615 + c268 * c676 + c300 * c737;
-                    let c743: T = self.hsum[5][1] + c122 * c430 + c170 * c491
-                        + c210 * c553 + c238 * c615 + c274 * c676 + c302 * c737;
-                    let c745: T = self.hsum[5][2] + c130 * c430 + c178 * c491
-                        + c214 * c553 + c244 * c615 + c280 * c676 + c304 * c737;
-                    let c747: T = self.hsum[5][3] + c138 * c430 + c186 * c491
-                        + c218 * c553 + c250 * c615 + c286 * c676 + c306 * c737;
-                    let c749: T = self.hsum[5][4] + c146 * c430 + c194 * c491
-                        + c222 * c553 + c256 * c615 + c292 * c676 + c308 * c737;
-                    let c751: T = self.hsum[5][5] + c154 * c430 + c202 * c491
-                        + c226 * c553 + c262 * c615 + c298 * c676 + c310 * c737;
+                    let c555: T = self.gsum[5] + c383 * c430 + c445 * c491 + c506 * c553;
+                    let c557: T = self.hsum[5][0] + c114 * c430 + c162 * c491
+                        + c206 * c553;
+                    let c559: T = self.hsum[5][1] + c122 * c430 + c170 * c491
+                        + c210 * c553;
+                    let c561: T = self.hsum[5][2] + c130 * c430 + c178 * c491
+                        + c214 * c553;
+                    let c563: T = self.hsum[5][3] + c138 * c430 + c186 * c491
+                        + c218 * c553;
+                    let c565: T = self.hsum[5][4] + c146 * c430 + c194 * c491
+                        + c222 * c553;
+                    let c567: T = self.hsum[5][5] + c154 * c430 + c202 * c491
+                        + c226 * c553;
                     self.sens[0usize][0usize] = c114;
                     self.sens[0usize][1usize] = c122;
                     self.sens[0usize][2usize] = c130;
@@ -1429,33 +1160,33 @@ for QuadrotorKernels<T> {
                     self.sens[5usize][3usize] = c306;
                     self.sens[5usize][4usize] = c308;
                     self.sens[5usize][5usize] = c310;
-                    self.hsum[0usize][0usize] = c696;
-                    self.hsum[1usize][0usize] = c701;
-                    self.hsum[1usize][1usize] = c703;
-                    self.hsum[2usize][0usize] = c708;
-                    self.hsum[2usize][1usize] = c710;
-                    self.hsum[2usize][2usize] = c712;
-                    self.hsum[3usize][0usize] = c717;
-                    self.hsum[3usize][1usize] = c719;
-                    self.hsum[3usize][2usize] = c721;
-                    self.hsum[3usize][3usize] = c723;
-                    self.hsum[4usize][0usize] = c728;
-                    self.hsum[4usize][1usize] = c730;
-                    self.hsum[4usize][2usize] = c732;
-                    self.hsum[4usize][3usize] = c734;
-                    self.hsum[4usize][4usize] = c736;
-                    self.hsum[5usize][0usize] = c741;
-                    self.hsum[5usize][1usize] = c743;
-                    self.hsum[5usize][2usize] = c745;
-                    self.hsum[5usize][3usize] = c747;
-                    self.hsum[5usize][4usize] = c749;
-                    self.hsum[5usize][5usize] = c751;
-                    self.gsum[0usize] = c694;
-                    self.gsum[1usize] = c699;
-                    self.gsum[2usize] = c706;
-                    self.gsum[3usize] = c715;
-                    self.gsum[4usize] = c726;
-                    self.gsum[5usize] = c739;
+                    self.hsum[0usize][0usize] = c512;
+                    self.hsum[1usize][0usize] = c517;
+                    self.hsum[1usize][1usize] = c519;
+                    self.hsum[2usize][0usize] = c524;
+                    self.hsum[2usize][1usize] = c526;
+                    self.hsum[2usize][2usize] = c528;
+                    self.hsum[3usize][0usize] = c533;
+                    self.hsum[3usize][1usize] = c535;
+                    self.hsum[3usize][2usize] = c537;
+                    self.hsum[3usize][3usize] = c539;
+                    self.hsum[4usize][0usize] = c544;
+                    self.hsum[4usize][1usize] = c546;
+                    self.hsum[4usize][2usize] = c548;
+                    self.hsum[4usize][3usize] = c550;
+                    self.hsum[4usize][4usize] = c552;
+                    self.hsum[5usize][0usize] = c557;
+                    self.hsum[5usize][1usize] = c559;
+                    self.hsum[5usize][2usize] = c561;
+                    self.hsum[5usize][3usize] = c563;
+                    self.hsum[5usize][4usize] = c565;
+                    self.hsum[5usize][5usize] = c567;
+                    self.gsum[0usize] = c510;
+                    self.gsum[1usize] = c515;
+                    self.gsum[2usize] = c522;
+                    self.gsum[3usize] = c531;
+                    self.gsum[4usize] = c542;
+                    self.gsum[5usize] = c555;
                     qp.a[0 + k][0] = c206;
                     qp.a[0 + k][1] = c210;
                     qp.a[0 + k][2] = c214;
@@ -1472,567 +1203,879 @@ for QuadrotorKernels<T> {
                     self.offset[20 + k] = c346;
                 }
             }
-        }
-        for a in 0..6usize {
-            for b in 0..=a {
-                qp.h[a][b] = self.hsum[a][b];
-                qp.h[b][a] = self.hsum[a][b];
+            {
+                let k: usize = 19usize;
+                {
+                    {
+                        let c19: T = self.sens[2][0];
+                        let c20: T = self.sens[2][1];
+                        let c21: T = self.sens[2][2];
+                        let c22: T = self.sens[2][3];
+                        let c23: T = self.sens[2][4];
+                        let c24: T = self.sens[2][5];
+                        let c25: T = self.sens[3][0];
+                        let c26: T = self.sens[3][1];
+                        let c27: T = self.sens[3][2];
+                        let c28: T = self.sens[3][3];
+                        let c29: T = self.sens[3][4];
+                        let c30: T = self.sens[3][5];
+                        let c31: T = self.sens[4][0];
+                        let c32: T = self.sens[4][1];
+                        let c33: T = self.sens[4][2];
+                        let c34: T = self.sens[4][3];
+                        let c35: T = self.sens[4][4];
+                        let c36: T = self.sens[4][5];
+                        let c37: T = self.sens[5][0];
+                        let c38: T = self.sens[5][1];
+                        let c39: T = self.sens[5][2];
+                        let c40: T = self.sens[5][3];
+                        let c41: T = self.sens[5][4];
+                        let c42: T = self.sens[5][5];
+                        let c70: T = if k.min(2) == 0 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c71: T = if k.min(2) == 1 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c72: T = if k.min(2) == 2 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c74: T = self.jac[k][0];
+                        let c76: T = self.jac[k][1];
+                        let c77: T = self.jac[k][2];
+                        let c78: T = self.jac[k][3];
+                        let c79: T = self.jac[k][4];
+                        let c80: T = self.jac[k][5];
+                        let c81: T = self.jac[k][6];
+                        let c82: T = self.jac[k][7];
+                        let c83: T = self.jac[k][8];
+                        let c84: T = self.jac[k][9];
+                        let c85: T = self.jac[k][10];
+                        let c86: T = self.jac[k][11];
+                        let c89: T = self.jac[k][12];
+                        let c90: T = self.jac[k][13];
+                        let c91: T = self.jac[k][14];
+                        let c92: T = self.jac[k][15];
+                        let c97: T = self.obs[k][2];
+                        let c114: T = self.sens[0][0] + c19 * c74
+                            + c25 * T::constant(0.05) + c37 * c76 + c70 * c83;
+                        let c122: T = self.sens[0][1] + c20 * c74
+                            + c26 * T::constant(0.05) + c38 * c76 + c70 * c84;
+                        let c130: T = self.sens[0][2] + c21 * c74
+                            + c27 * T::constant(0.05) + c39 * c76 + c71 * c83;
+                        let c138: T = self.sens[0][3] + c22 * c74
+                            + c28 * T::constant(0.05) + c40 * c76 + c71 * c84;
+                        let c146: T = self.sens[0][4] + c23 * c74
+                            + c29 * T::constant(0.05) + c41 * c76 + c72 * c83;
+                        let c154: T = self.sens[0][5] + c24 * c74
+                            + c30 * T::constant(0.05) + c42 * c76 + c72 * c84;
+                        let c162: T = self.sens[1][0] + c19 * c77
+                            + c31 * T::constant(0.05) + c37 * c78 + c70 * c85;
+                        let c170: T = self.sens[1][1] + c20 * c77
+                            + c32 * T::constant(0.05) + c38 * c78 + c70 * c86;
+                        let c178: T = self.sens[1][2] + c21 * c77
+                            + c33 * T::constant(0.05) + c39 * c78 + c71 * c85;
+                        let c186: T = self.sens[1][3] + c22 * c77
+                            + c34 * T::constant(0.05) + c40 * c78 + c71 * c86;
+                        let c194: T = self.sens[1][4] + c23 * c77
+                            + c35 * T::constant(0.05) + c41 * c78 + c72 * c85;
+                        let c202: T = self.sens[1][5] + c24 * c77
+                            + c36 * T::constant(0.05) + c42 * c78 + c72 * c86;
+                        let c206: T = c19 + c37 * T::constant(0.05)
+                            + c70 * T::constant(0.046875);
+                        let c210: T = c20 + c38 * T::constant(0.05)
+                            + c70 * T::constant(-0.046875);
+                        let c214: T = c21 + c39 * T::constant(0.05)
+                            + c71 * T::constant(0.046875);
+                        let c218: T = c22 + c40 * T::constant(0.05)
+                            + c71 * T::constant(-0.046875);
+                        let c222: T = c23 + c41 * T::constant(0.05)
+                            + c72 * T::constant(0.046875);
+                        let c226: T = c24 + c42 * T::constant(0.05)
+                            + c72 * T::constant(-0.046875);
+                        let c232: T = c25 + c19 * c79 + c37 * c80 + c70 * c89;
+                        let c238: T = c26 + c20 * c79 + c38 * c80 + c70 * c90;
+                        let c244: T = c27 + c21 * c79 + c39 * c80 + c71 * c89;
+                        let c250: T = c28 + c22 * c79 + c40 * c80 + c71 * c90;
+                        let c256: T = c29 + c23 * c79 + c41 * c80 + c72 * c89;
+                        let c262: T = c30 + c24 * c79 + c42 * c80 + c72 * c90;
+                        let c268: T = c31 + c19 * c81 + c37 * c82 + c70 * c91;
+                        let c274: T = c32 + c20 * c81 + c38 * c82 + c70 * c92;
+                        let c280: T = c33 + c21 * c81 + c39 * c82 + c71 * c91;
+                        let c286: T = c34 + c22 * c81 + c40 * c82 + c71 * c92;
+                        let c292: T = c35 + c23 * c81 + c41 * c82 + c72 * c91;
+                        let c298: T = c36 + c24 * c81 + c42 * c82 + c72 * c92;
+                        let c300: T = c37 + c70 * T::constant(1.875);
+                        let c302: T = c38 + c70 * T::constant(-1.875);
+                        let c304: T = c39 + c71 * T::constant(1.875);
+                        let c306: T = c40 + c71 * T::constant(-1.875);
+                        let c308: T = c41 + c72 * T::constant(1.875);
+                        let c310: T = c42 + c72 * T::constant(-1.875);
+                        let c346: T = c97 - moves[0][0] * c206 - moves[0][1] * c210
+                            - moves[1][0] * c214 - moves[1][1] * c218
+                            - moves[2][0] * c222 - moves[2][1] * c226;
+                        let c383: T = self.obs[k][0] - reference.track[k][0];
+                        let c385: T = c114 * T::constant(40.0);
+                        let c390: T = c122 * T::constant(40.0);
+                        let c397: T = c130 * T::constant(40.0);
+                        let c406: T = c138 * T::constant(40.0);
+                        let c417: T = c146 * T::constant(40.0);
+                        let c430: T = c154 * T::constant(40.0);
+                        let c445: T = self.obs[k][1] - reference.track[k][1];
+                        let c446: T = c162 * T::constant(40.0);
+                        let c451: T = c170 * T::constant(40.0);
+                        let c458: T = c178 * T::constant(40.0);
+                        let c467: T = c186 * T::constant(40.0);
+                        let c478: T = c194 * T::constant(40.0);
+                        let c491: T = c202 * T::constant(40.0);
+                        let c506: T = c97 - reference.track[k][2];
+                        let c508: T = c206 * T::constant(2.0);
+                        let c513: T = c210 * T::constant(2.0);
+                        let c520: T = c214 * T::constant(2.0);
+                        let c529: T = c218 * T::constant(2.0);
+                        let c540: T = c222 * T::constant(2.0);
+                        let c553: T = c226 * T::constant(2.0);
+                        let c568: T = self.obs[k][3] - reference.track[k][3];
+                        let c570: T = c232 * T::constant(10.0);
+                        let c575: T = c238 * T::constant(10.0);
+                        let c582: T = c244 * T::constant(10.0);
+                        let c591: T = c250 * T::constant(10.0);
+                        let c602: T = c256 * T::constant(10.0);
+                        let c615: T = c262 * T::constant(10.0);
+                        let c630: T = self.obs[k][4] - reference.track[k][4];
+                        let c631: T = c268 * T::constant(10.0);
+                        let c636: T = c274 * T::constant(10.0);
+                        let c643: T = c280 * T::constant(10.0);
+                        let c652: T = c286 * T::constant(10.0);
+                        let c663: T = c292 * T::constant(10.0);
+                        let c676: T = c298 * T::constant(10.0);
+                        let c691: T = self.obs[k][5] - reference.track[k][5];
+                        let c692: T = c300 * T::constant(2.0);
+                        let c694: T = self.gsum[0] + c383 * c385 + c445 * c446
+                            + c506 * c508 + c568 * c570 + c630 * c631 + c691 * c692;
+                        let c696: T = self.hsum[0][0] + c114 * c385 + c162 * c446
+                            + c206 * c508 + c232 * c570 + c268 * c631 + c300 * c692;
+                        let c697: T = c302 * T::constant(2.0);
+                        let c699: T = self.gsum[1] + c383 * c390 + c445 * c451
+                            + c506 * c513 + c568 * c575 + c630 * c636 + c691 * c697;
+                        let c701: T = self.hsum[1][0] + c114 * c390 + c162 * c451
+                            + c206 * c513 + c232 * c575 + c268 * c636 + c300 * c697;
+                        let c703: T = self.hsum[1][1] + c122 * c390 + c170 * c451
+                            + c210 * c513 + c238 * c575 + c274 * c636 + c302 * c697;
+                        let c704: T = c304 * T::constant(2.0);
+                        let c706: T = self.gsum[2] + c383 * c397 + c445 * c458
+                            + c506 * c520 + c568 * c582 + c630 * c643 + c691 * c704;
+                        let c708: T = self.hsum[2][0] + c114 * c397 + c162 * c458
+                            + c206 * c520 + c232 * c582 + c268 * c643 + c300 * c704;
+                        let c710: T = self.hsum[2][1] + c122 * c397 + c170 * c458
+                            + c210 * c520 + c238 * c582 + c274 * c643 + c302 * c704;
+                        let c712: T = self.hsum[2][2] + c130 * c397 + c178 * c458
+                            + c214 * c520 + c244 * c582 + c280 * c643 + c304 * c704;
+                        let c713: T = c306 * T::constant(2.0);
+                        let c715: T = self.gsum[3] + c383 * c406 + c445 * c467
+                            + c506 * c529 + c568 * c591 + c630 * c652 + c691 * c713;
+                        let c717: T = self.hsum[3][0] + c114 * c406 + c162 * c467
+                            + c206 * c529 + c232 * c591 + c268 * c652 + c300 * c713;
+                        let c719: T = self.hsum[3][1] + c122 * c406 + c170 * c467
+                            + c210 * c529 + c238 * c591 + c274 * c652 + c302 * c713;
+                        let c721: T = self.hsum[3][2] + c130 * c406 + c178 * c467
+                            + c214 * c529 + c244 * c591 + c280 * c652 + c304 * c713;
+                        let c723: T = self.hsum[3][3] + c138 * c406 + c186 * c467
+                            + c218 * c529 + c250 * c591 + c286 * c652 + c306 * c713;
+                        let c724: T = c308 * T::constant(2.0);
+                        let c726: T = self.gsum[4] + c383 * c417 + c445 * c478
+                            + c506 * c540 + c568 * c602 + c630 * c663 + c691 * c724;
+                        let c728: T = self.hsum[4][0] + c114 * c417 + c162 * c478
+                            + c206 * c540 + c232 * c602 + c268 * c663 + c300 * c724;
+                        let c730: T = self.hsum[4][1] + c122 * c417 + c170 * c478
+                            + c210 * c540 + c238 * c602 + c274 * c663 + c302 * c724;
+                        let c732: T = self.hsum[4][2] + c130 * c417 + c178 * c478
+                            + c214 * c540 + c244 * c602 + c280 * c663 + c304 * c724;
+                        let c734: T = self.hsum[4][3] + c138 * c417 + c186 * c478
+                            + c218 * c540 + c250 * c602 + c286 * c663 + c306 * c724;
+                        let c736: T = self.hsum[4][4] + c146 * c417 + c194 * c478
+                            + c222 * c540 + c256 * c602 + c292 * c663 + c308 * c724;
+                        let c737: T = c310 * T::constant(2.0);
+                        let c739: T = self.gsum[5] + c383 * c430 + c445 * c491
+                            + c506 * c553 + c568 * c615 + c630 * c676 + c691 * c737;
+                        let c741: T = self.hsum[5][0] + c114 * c430 + c162 * c491
+                            + c206 * c553 + c232 * c615 + c268 * c676 + c300 * c737;
+                        let c743: T = self.hsum[5][1] + c122 * c430 + c170 * c491
+                            + c210 * c553 + c238 * c615 + c274 * c676 + c302 * c737;
+                        let c745: T = self.hsum[5][2] + c130 * c430 + c178 * c491
+                            + c214 * c553 + c244 * c615 + c280 * c676 + c304 * c737;
+                        let c747: T = self.hsum[5][3] + c138 * c430 + c186 * c491
+                            + c218 * c553 + c250 * c615 + c286 * c676 + c306 * c737;
+                        let c749: T = self.hsum[5][4] + c146 * c430 + c194 * c491
+                            + c222 * c553 + c256 * c615 + c292 * c676 + c308 * c737;
+                        let c751: T = self.hsum[5][5] + c154 * c430 + c202 * c491
+                            + c226 * c553 + c262 * c615 + c298 * c676 + c310 * c737;
+                        self.sens[0usize][0usize] = c114;
+                        self.sens[0usize][1usize] = c122;
+                        self.sens[0usize][2usize] = c130;
+                        self.sens[0usize][3usize] = c138;
+                        self.sens[0usize][4usize] = c146;
+                        self.sens[0usize][5usize] = c154;
+                        self.sens[1usize][0usize] = c162;
+                        self.sens[1usize][1usize] = c170;
+                        self.sens[1usize][2usize] = c178;
+                        self.sens[1usize][3usize] = c186;
+                        self.sens[1usize][4usize] = c194;
+                        self.sens[1usize][5usize] = c202;
+                        self.sens[2usize][0usize] = c206;
+                        self.sens[2usize][1usize] = c210;
+                        self.sens[2usize][2usize] = c214;
+                        self.sens[2usize][3usize] = c218;
+                        self.sens[2usize][4usize] = c222;
+                        self.sens[2usize][5usize] = c226;
+                        self.sens[3usize][0usize] = c232;
+                        self.sens[3usize][1usize] = c238;
+                        self.sens[3usize][2usize] = c244;
+                        self.sens[3usize][3usize] = c250;
+                        self.sens[3usize][4usize] = c256;
+                        self.sens[3usize][5usize] = c262;
+                        self.sens[4usize][0usize] = c268;
+                        self.sens[4usize][1usize] = c274;
+                        self.sens[4usize][2usize] = c280;
+                        self.sens[4usize][3usize] = c286;
+                        self.sens[4usize][4usize] = c292;
+                        self.sens[4usize][5usize] = c298;
+                        self.sens[5usize][0usize] = c300;
+                        self.sens[5usize][1usize] = c302;
+                        self.sens[5usize][2usize] = c304;
+                        self.sens[5usize][3usize] = c306;
+                        self.sens[5usize][4usize] = c308;
+                        self.sens[5usize][5usize] = c310;
+                        self.hsum[0usize][0usize] = c696;
+                        self.hsum[1usize][0usize] = c701;
+                        self.hsum[1usize][1usize] = c703;
+                        self.hsum[2usize][0usize] = c708;
+                        self.hsum[2usize][1usize] = c710;
+                        self.hsum[2usize][2usize] = c712;
+                        self.hsum[3usize][0usize] = c717;
+                        self.hsum[3usize][1usize] = c719;
+                        self.hsum[3usize][2usize] = c721;
+                        self.hsum[3usize][3usize] = c723;
+                        self.hsum[4usize][0usize] = c728;
+                        self.hsum[4usize][1usize] = c730;
+                        self.hsum[4usize][2usize] = c732;
+                        self.hsum[4usize][3usize] = c734;
+                        self.hsum[4usize][4usize] = c736;
+                        self.hsum[5usize][0usize] = c741;
+                        self.hsum[5usize][1usize] = c743;
+                        self.hsum[5usize][2usize] = c745;
+                        self.hsum[5usize][3usize] = c747;
+                        self.hsum[5usize][4usize] = c749;
+                        self.hsum[5usize][5usize] = c751;
+                        self.gsum[0usize] = c694;
+                        self.gsum[1usize] = c699;
+                        self.gsum[2usize] = c706;
+                        self.gsum[3usize] = c715;
+                        self.gsum[4usize] = c726;
+                        self.gsum[5usize] = c739;
+                        qp.a[0 + k][0] = c206;
+                        qp.a[0 + k][1] = c210;
+                        qp.a[0 + k][2] = c214;
+                        qp.a[0 + k][3] = c218;
+                        qp.a[0 + k][4] = c222;
+                        qp.a[0 + k][5] = c226;
+                        self.offset[0 + k] = c346;
+                        qp.a[20 + k][0] = c206;
+                        qp.a[20 + k][1] = c210;
+                        qp.a[20 + k][2] = c214;
+                        qp.a[20 + k][3] = c218;
+                        qp.a[20 + k][4] = c222;
+                        qp.a[20 + k][5] = c226;
+                        self.offset[20 + k] = c346;
+                    }
+                }
+            }
+            for a in 0..6usize {
+                for b in 0..=a {
+                    qp.h[a][b] = self.hsum[a][b];
+                    qp.h[b][a] = self.hsum[a][b];
+                }
+            }
+            for a in 0..6usize {
+                qp.g[a] = self.gsum[a];
             }
         }
-        for a in 0..6usize {
-            qp.g[a] = self.gsum[a];
-        }
-    }
-    #[inline(always)]
-    fn bounds(
-        &self,
-        qp: &mut ::mpc_runtime::qp::QpProblem<T, 46usize, 40usize>,
-        reference: &QuadrotorReference<T>,
-        params: &QuadrotorParams<T>,
-    ) {
-        let p = params.scalars();
-        let uprev = reference.previous_input.to_array();
-        let lo: [T; 2usize] = [T::constant(0.0), T::constant(0.0)];
-        let hi: [T; 2usize] = [T::constant(4.0), T::constant(4.0)];
-        for j in 0..3usize {
-            for i in 0..2usize {
-                qp.lb[j * 2usize + i] = lo[i];
-                qp.ub[j * 2usize + i] = hi[i];
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 46usize, 40usize>,
+            reference: &QuadrotorReference<T>,
+            params: &QuadrotorParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 2usize] = [T::constant(0.0), T::constant(0.0)];
+            let hi: [T; 2usize] = [T::constant(4.0), T::constant(4.0)];
+            for j in 0..3usize {
+                for i in 0..2usize {
+                    qp.lb[j * 2usize + i] = lo[i];
+                    qp.ub[j * 2usize + i] = hi[i];
+                }
+            }
+            for k in 0..20usize {
+                let r = 0usize + k;
+                qp.lba[r] = T::constant(-0.6) - self.offset[r];
+            }
+            for k in 0..20usize {
+                let r = 20usize + k;
+                qp.uba[r] = T::constant(0.6) - self.offset[r];
             }
         }
-        for k in 0..20usize {
-            let r = 0usize + k;
-            qp.lba[r] = T::constant(-0.6) - self.offset[r];
-        }
-        for k in 0..20usize {
-            let r = 20usize + k;
-            qp.uba[r] = T::constant(0.6) - self.offset[r];
-        }
-    }
-    fn increment_limits(params: &QuadrotorParams<T>) -> [(T, T); 2usize] {
-        let p = params.scalars();
-        let (lo, hi): ([T; 2usize], [T; 2usize]) = (
-            [
-                -<T as ::mpc_runtime::Real>::INFINITY,
-                -<T as ::mpc_runtime::Real>::INFINITY,
-            ],
-            [<T as ::mpc_runtime::Real>::INFINITY, <T as ::mpc_runtime::Real>::INFINITY],
-        );
-        ::core::array::from_fn(|i| (lo[i], hi[i]))
-    }
-    fn value_and_gradient(
-        &mut self,
-        moves: &[[T; 2usize]; 3usize],
-        state: &QuadrotorState<T>,
-        reference: &QuadrotorReference<T>,
-        params: &QuadrotorParams<T>,
-    ) -> Result<(T, [[T; 2usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
-        };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..20usize {
-            let (next, jac) = Quadrotor::linearize(
-                &self.xbar[k],
-                &moves[k.min(2usize)],
-                &p,
+        fn increment_limits(params: &QuadrotorParams<T>) -> [(T, T); 2usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 2usize], [T; 2usize]) = (
+                [
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                ],
+                [
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                ],
             );
-            self.jac[k] = jac;
-            let (obs, obs_jac) = Quadrotor::observe(&next, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(20.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(20.0) * e * e;
-            let e = obs[2usize] - reference.track[k][2usize];
-            cost += T::constant(1.0) * e * e;
-            let v = T::constant(-0.6) - obs[2usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
-            }
-            let v = obs[2usize] - T::constant(0.6);
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
-            }
-            if k == 19usize {
-                let e = obs[3usize] - reference.track[k][3usize];
-                cost += T::constant(5.0) * e * e;
-                let e = obs[4usize] - reference.track[k][4usize];
-                cost += T::constant(5.0) * e * e;
-                let e = obs[5usize] - reference.track[k][5usize];
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
+        }
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 2usize]; 3usize],
+            state: &QuadrotorState<T>,
+            reference: &QuadrotorReference<T>,
+            params: &QuadrotorParams<T>,
+        ) -> Result<(T, [[T; 2usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..20usize {
+                let (next, jac) = Quadrotor::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(2usize)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = Quadrotor::observe(&next, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(20.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(20.0) * e * e;
+                let e = obs[2usize] - reference.track[k][2usize];
                 cost += T::constant(1.0) * e * e;
+                let v = T::constant(-0.6) - obs[2usize];
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
+                }
+                let v = obs[2usize] - T::constant(0.6);
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
+                }
+                if k == 19usize {
+                    let e = obs[3usize] - reference.track[k][3usize];
+                    cost += T::constant(5.0) * e * e;
+                    let e = obs[4usize] - reference.track[k][4usize];
+                    cost += T::constant(5.0) * e * e;
+                    let e = obs[5usize] - reference.track[k][5usize];
+                    cost += T::constant(1.0) * e * e;
+                }
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
             }
-            finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
-                & finite(&obs_jac);
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            self.xbar[k + 1] = next;
-        }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
-        let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
-        for k in (0..20usize).rev() {
-            let obs = &self.obs[k];
-            let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
-            dy[0usize] += T::constant(40.0) * (obs[0usize] - reference.track[k][0usize]);
-            dy[1usize] += T::constant(40.0) * (obs[1usize] - reference.track[k][1usize]);
-            dy[2usize] += T::constant(2.0) * (obs[2usize] - reference.track[k][2usize]);
-            let v = T::constant(-0.6) - obs[2usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            for k in (0..20usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+                dy[0usize]
+                    += T::constant(40.0) * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += T::constant(40.0) * (obs[1usize] - reference.track[k][1usize]);
                 dy[2usize]
-                    += -<T as ::mpc_runtime::Real>::ONE
-                        * (T::constant(100.0) + T::constant(2.0) * v);
+                    += T::constant(2.0) * (obs[2usize] - reference.track[k][2usize]);
+                let v = T::constant(-0.6) - obs[2usize];
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    dy[2usize]
+                        += -<T as ::mpc_runtime::Real>::ONE
+                            * (T::constant(100.0) + T::constant(2.0) * v);
+                }
+                let v = obs[2usize] - T::constant(0.6);
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    dy[2usize]
+                        += <T as ::mpc_runtime::Real>::ONE
+                            * (T::constant(100.0) + T::constant(2.0) * v);
+                }
+                if k == 19usize {
+                    dy[3usize]
+                        += T::constant(10.0)
+                            * (obs[3usize] - reference.track[k][3usize]);
+                    dy[4usize]
+                        += T::constant(10.0)
+                            * (obs[4usize] - reference.track[k][4usize]);
+                    dy[5usize]
+                        += T::constant(2.0) * (obs[5usize] - reference.track[k][5usize]);
+                }
+                let c: [[T; 6usize]; 6usize] = [
+                    [
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(1.0),
+                    ],
+                ];
+                for o in 0..6usize {
+                    for i in 0..6usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                let b: [[T; 2usize]; 6usize] = [
+                    [self.jac[k][8usize], self.jac[k][9usize]],
+                    [self.jac[k][10usize], self.jac[k][11usize]],
+                    [T::constant(0.046875), T::constant(-0.046875)],
+                    [self.jac[k][12usize], self.jac[k][13usize]],
+                    [self.jac[k][14usize], self.jac[k][15usize]],
+                    [T::constant(1.875), T::constant(-1.875)],
+                ];
+                let m = k.min(2usize);
+                for i in 0..2usize {
+                    for r in 0..6usize {
+                        grad[m * 2usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 6usize]; 6usize] = [
+                    [
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        self.jac[k][0usize],
+                        T::constant(0.05),
+                        T::constant(0.0),
+                        self.jac[k][1usize],
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        self.jac[k][2usize],
+                        T::constant(0.0),
+                        T::constant(0.05),
+                        self.jac[k][3usize],
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.05),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        self.jac[k][4usize],
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        self.jac[k][5usize],
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        self.jac[k][6usize],
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        self.jac[k][7usize],
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(1.0),
+                    ],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..6usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
             }
-            let v = obs[2usize] - T::constant(0.6);
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                dy[2usize]
-                    += <T as ::mpc_runtime::Real>::ONE
-                        * (T::constant(100.0) + T::constant(2.0) * v);
-            }
-            if k == 19usize {
-                dy[3usize]
-                    += T::constant(10.0) * (obs[3usize] - reference.track[k][3usize]);
-                dy[4usize]
-                    += T::constant(10.0) * (obs[4usize] - reference.track[k][4usize]);
-                dy[5usize]
-                    += T::constant(2.0) * (obs[5usize] - reference.track[k][5usize]);
-            }
-            let c: [[T; 6usize]; 6usize] = [
-                [
-                    T::constant(1.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                ],
-                [
-                    T::constant(0.0),
-                    T::constant(1.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                ],
-                [
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(1.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                ],
-                [
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(1.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                ],
-                [
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(1.0),
-                    T::constant(0.0),
-                ],
-                [
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(1.0),
-                ],
-            ];
-            for o in 0..6usize {
-                for i in 0..6usize {
-                    lambda[i] += dy[o] * c[o][i];
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 2usize + 0usize]
+                    += T::constant(0.1) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
                 }
             }
-            let b: [[T; 2usize]; 6usize] = [
-                [self.jac[k][8usize], self.jac[k][9usize]],
-                [self.jac[k][10usize], self.jac[k][11usize]],
-                [T::constant(0.046875), T::constant(-0.046875)],
-                [self.jac[k][12usize], self.jac[k][13usize]],
-                [self.jac[k][14usize], self.jac[k][15usize]],
-                [T::constant(1.875), T::constant(-1.875)],
-            ];
-            let m = k.min(2usize);
-            for i in 0..2usize {
-                for r in 0..6usize {
-                    grad[m * 2usize + i] += b[r][i] * lambda[r];
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 2usize + 1usize]
+                    += T::constant(0.1) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.0) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.0) * (moves[j][1usize] - previous);
                 }
             }
-            let a: [[T; 6usize]; 6usize] = [
-                [
-                    T::constant(1.0),
-                    T::constant(0.0),
-                    self.jac[k][0usize],
-                    T::constant(0.05),
-                    T::constant(0.0),
-                    self.jac[k][1usize],
-                ],
-                [
-                    T::constant(0.0),
-                    T::constant(1.0),
-                    self.jac[k][2usize],
-                    T::constant(0.0),
-                    T::constant(0.05),
-                    self.jac[k][3usize],
-                ],
-                [
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(1.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(0.05),
-                ],
-                [
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    self.jac[k][4usize],
-                    T::constant(1.0),
-                    T::constant(0.0),
-                    self.jac[k][5usize],
-                ],
-                [
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    self.jac[k][6usize],
-                    T::constant(0.0),
-                    T::constant(1.0),
-                    self.jac[k][7usize],
-                ],
-                [
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(1.0),
-                ],
-            ];
-            lambda = ::core::array::from_fn(|i| {
-                let mut s = <T as ::mpc_runtime::Real>::ZERO;
-                for r in 0..6usize {
-                    s += a[r][i] * lambda[r];
-                }
-                s
-            });
-        }
-        for j in 0..3usize {
-            let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            grad[j * 2usize + 0usize]
-                += T::constant(0.1) * (moves[j][0usize] - uref[0usize])
-                    + T::constant(0.0) * (moves[j][0usize] - previous);
-            if j > 0 {
-                grad[(j - 1) * 2usize + 0usize]
-                    -= T::constant(0.0) * (moves[j][0usize] - previous);
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.05) * e * e + T::constant(0.0) * d * d;
             }
-        }
-        for j in 0..3usize {
-            let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            grad[j * 2usize + 1usize]
-                += T::constant(0.1) * (moves[j][1usize] - uref[1usize])
-                    + T::constant(0.0) * (moves[j][1usize] - previous);
-            if j > 0 {
-                grad[(j - 1) * 2usize + 1usize]
-                    -= T::constant(0.0) * (moves[j][1usize] - previous);
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.05) * e * e + T::constant(0.0) * d * d;
             }
-        }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.05) * e * e + T::constant(0.0) * d * d;
-        }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost += T::constant(0.05) * e * e + T::constant(0.0) * d * d;
-        }
-        if !finite(&grad) {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        Ok((
-            cost,
-            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i])),
-        ))
-    }
-    #[inline(always)]
-    fn predict(
-        moves: &[[T; 2usize]; 3usize],
-        state: &QuadrotorState<T>,
-        reference: &QuadrotorReference<T>,
-        params: &QuadrotorParams<T>,
-    ) -> (T, [[T; 6usize]; 20usize]) {
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut x = state.to_array();
-        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 20usize];
-        for k in 0..20usize {
-            x = Quadrotor::step(&x, &moves[k.min(2usize)], &p);
-            states[k] = x;
-            let obs = Quadrotor::observed(&x, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(20.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(20.0) * e * e;
-            let e = obs[2usize] - reference.track[k][2usize];
-            cost += T::constant(1.0) * e * e;
-            let v = T::constant(-0.6) - obs[2usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
             }
-            let v = obs[2usize] - T::constant(0.6);
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
-            }
-            if k == 19usize {
-                let e = obs[3usize] - reference.track[k][3usize];
-                cost += T::constant(5.0) * e * e;
-                let e = obs[4usize] - reference.track[k][4usize];
-                cost += T::constant(5.0) * e * e;
-                let e = obs[5usize] - reference.track[k][5usize];
-                cost += T::constant(1.0) * e * e;
-            }
-        }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.05) * e * e + T::constant(0.0) * d * d;
-        }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost += T::constant(0.05) * e * e + T::constant(0.0) * d * d;
-        }
-        (cost, states)
-    }
-    fn states(&self) -> [[T; 6usize]; 20usize] {
-        ::core::array::from_fn(|k| self.xbar[k + 1])
-    }
-}
-impl Quadrotor {
-    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-    pub fn new() -> Self {
-        Self::default()
-    }
-    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing), counted in the macro (a penalty over an array for
-    /// one entry).
-    pub const GENERATED_OPERATIONS: usize = 19769usize;
-    /// Arithmetic operations of one adjoint gradient with the objective (the
-    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
-    pub const GRADIENT_OPERATIONS: usize = 15168usize;
-    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
-    pub const OBJECTIVE_OPERATIONS: usize = 3796usize;
-    /// Whether the condensing code is unrolled over the stages (else a loop).
-    pub const UNROLLED: bool = false;
-}
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for Quadrotor<T> {
-    fn default() -> Self {
-        Self {
-            solver: ::mpc_runtime::__private::Solver::new(QuadrotorKernels::default()),
-        }
-    }
-}
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
-    /// Forgets the previous solution: the next solve starts cold, from zero moves.
-    pub fn reset(&mut self) {
-        self.solver.reset();
-    }
-    /// The moves of the last successful solve.
-    pub fn moves(&self) -> [QuadrotorInput<T>; 3usize] {
-        self.solver.moves().map(QuadrotorInput::from_array)
-    }
-    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
-    pub fn start_moves(&self) -> [QuadrotorInput<T>; 3usize] {
-        self.solver.start_moves().map(QuadrotorInput::from_array)
-    }
-    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
-    pub fn set_moves(&mut self, moves: &[QuadrotorInput<T>; 3usize]) {
-        self.solver.set_start(moves.map(|m| m.to_array()));
-    }
-    /// The QP of the last linearisation (the tests compare it with the witness's); after
-    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
-    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 46usize, 40usize> {
-        self.solver.qp()
-    }
-    /// The QP a solve would build at `moves`: the model linearised and condensed along
-    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
-    /// at the iterate before its answer when it stopped on the gradient alone).
-    /// Changes the linearisation, not the moves or the warm start.
-    pub fn qp_at(
-        &mut self,
-        state: &QuadrotorState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &QuadrotorReference<T>,
-        params: &QuadrotorParams<T>,
-    ) -> Result<
-        &::mpc_runtime::qp::QpProblem<T, 46usize, 40usize>,
-        ::mpc_runtime::mpc::SolveError,
-    > {
-        self.solver.qp_at(moves, state, reference, params)
-    }
-    /// The objective of `moves` from `state`: the cost of the declared problem with
-    /// the model simulated, the soft bounds' slacks at their smallest (the
-    /// violations), and the penalties summed over their arrays' entries.
-    pub fn objective(
-        state: &QuadrotorState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &QuadrotorReference<T>,
-        params: &QuadrotorParams<T>,
-    ) -> T {
-        <QuadrotorKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            2usize,
-            3usize,
-            46usize,
-            40usize,
-        >>::predict(moves, state, reference, params)
-            .0
-    }
-    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
-    /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack), by the adjoint: one pass simulating `moves` with
-    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
-    /// gradient back. Overwrites the controller's linearisation (not its moves).
-    pub fn objective_gradient(
-        &mut self,
-        state: &QuadrotorState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &QuadrotorReference<T>,
-        params: &QuadrotorParams<T>,
-    ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
-        <QuadrotorKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            2usize,
-            3usize,
-            46usize,
-            40usize,
-        >>::check(state, reference, params)?;
-        let (_, grad) = <QuadrotorKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            2usize,
-            3usize,
-            46usize,
-            40usize,
-        >>::value_and_gradient(
-            &mut self.solver.kernels,
-            moves,
-            state,
-            reference,
-            params,
-        )?;
-        let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
-        flat.copy_from_slice(grad.as_flattened());
-        Ok(flat)
-    }
-    ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    pub fn solve(
-        &mut self,
-        state: &QuadrotorState<T>,
-        reference: &QuadrotorReference<T>,
-        params: &QuadrotorParams<T>,
-    ) -> Result<QuadrotorStep<T>, ::mpc_runtime::mpc::SolveError> {
-        self.solver
-            .solve_once(::mpc_runtime::mpc::WarmStart::Shift, state, reference, params)
-            .map(::mpc_runtime::__private::step)
-    }
-}
-#[allow(clippy::identity_op)]
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ::mpc_runtime::mpc::Controller<T>
-for Quadrotor<T> {
-    fn solve_flat(
-        &mut self,
-        a: &::mpc_runtime::mpc::Arguments<'_, T>,
-        decision: &mut [T],
-    ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
-        let lengths = [
-            (a.state.len(), 6usize),
-            (a.track.len(), 120usize),
-            (a.input_reference.len(), 2usize),
-            (a.previous_input.len(), 2usize),
-            (a.params.len(), 0usize),
-            (decision.len(), 46usize),
-        ];
-        if lengths.iter().any(|(got, want)| got != want) {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        let reference = QuadrotorReference {
-            track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
-                a.track[k * 6usize + c]
-            })),
-            input: QuadrotorInput::from_array(
-                ::core::array::from_fn(|i| a.input_reference[i]),
-            ),
-            previous_input: QuadrotorInput::from_array(
-                ::core::array::from_fn(|i| a.previous_input[i]),
-            ),
-        };
-        let state = QuadrotorState::from_array(::core::array::from_fn(|i| a.state[i]));
-        let params = QuadrotorParams::from_scalars(
-            ::core::array::from_fn(|i| a.params[i]),
-        );
-        if !a.arrays.is_empty() {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        let step = self.solve(&state, &reference, &params)?;
-        for (j, m) in step.moves.iter().enumerate() {
-            for (i, v) in m.to_array().iter().enumerate() {
-                decision[j * 2usize + i] = *v;
-            }
-        }
-        for (s, v) in step.slacks.iter().enumerate() {
-            decision[6usize + s] = *v;
-        }
-        Ok(::mpc_runtime::mpc::Outcome {
-            status: step.status,
-            iterations: step.iterations,
-            qp_iterations: step.qp_iterations,
-            kkt_residual: step.kkt_residual,
-            objective: step.objective,
-            step_length: step.step_length,
-        })
-    }
-    fn set_moves_flat(
-        &mut self,
-        moves: &[T],
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
-        if moves.len() != 6usize {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        self.solver
-            .set_start(
+            Ok((
+                cost,
                 ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
-                    moves[j * 2usize + i]
+                    grad[j * 2usize + i]
                 })),
+            ))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 2usize]; 3usize],
+            state: &QuadrotorState<T>,
+            reference: &QuadrotorReference<T>,
+            params: &QuadrotorParams<T>,
+        ) -> (T, [[T; 6usize]; 20usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 20usize];
+            for k in 0..20usize {
+                x = Quadrotor::step(&x, &moves[k.min(2usize)], &p);
+                states[k] = x;
+                let obs = Quadrotor::observed(&x, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(20.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(20.0) * e * e;
+                let e = obs[2usize] - reference.track[k][2usize];
+                cost += T::constant(1.0) * e * e;
+                let v = T::constant(-0.6) - obs[2usize];
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
+                }
+                let v = obs[2usize] - T::constant(0.6);
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
+                }
+                if k == 19usize {
+                    let e = obs[3usize] - reference.track[k][3usize];
+                    cost += T::constant(5.0) * e * e;
+                    let e = obs[4usize] - reference.track[k][4usize];
+                    cost += T::constant(5.0) * e * e;
+                    let e = obs[5usize] - reference.track[k][5usize];
+                    cost += T::constant(1.0) * e * e;
+                }
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.05) * e * e + T::constant(0.0) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.05) * e * e + T::constant(0.0) * d * d;
+            }
+            (cost, states)
+        }
+        fn states(&self) -> [[T; 6usize]; 20usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl Quadrotor {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 19769usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 15168usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 3796usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = false;
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for Quadrotor<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private::Solver::new(
+                    QuadrotorKernels::default(),
+                ),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Quadrotor<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [QuadrotorInput<T>; 3usize] {
+            self.solver.moves().map(QuadrotorInput::from_array)
+        }
+        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        pub fn start_moves(&self) -> [QuadrotorInput<T>; 3usize] {
+            self.solver.start_moves().map(QuadrotorInput::from_array)
+        }
+        ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+        pub fn set_moves(&mut self, moves: &[QuadrotorInput<T>; 3usize]) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 46usize, 40usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &QuadrotorState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &QuadrotorReference<T>,
+            params: &QuadrotorParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 46usize, 40usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &QuadrotorState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &QuadrotorReference<T>,
+            params: &QuadrotorParams<T>,
+        ) -> T {
+            <QuadrotorKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                46usize,
+                40usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &QuadrotorState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &QuadrotorReference<T>,
+            params: &QuadrotorParams<T>,
+        ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
+            <QuadrotorKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                46usize,
+                40usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <QuadrotorKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                46usize,
+                40usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &QuadrotorState<T>,
+            reference: &QuadrotorReference<T>,
+            params: &QuadrotorParams<T>,
+        ) -> Result<QuadrotorStep<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_once(
+                    ::mpc_runtime::mpc::WarmStart::Shift,
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for Quadrotor<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 6usize),
+                (a.track.len(), 120usize),
+                (a.input_reference.len(), 2usize),
+                (a.previous_input.len(), 2usize),
+                (a.params.len(), 0usize),
+                (decision.len(), 46usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = QuadrotorReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 6usize + c]
+                })),
+                input: QuadrotorInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: QuadrotorInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = QuadrotorState::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
             );
-        Ok(())
+            let params = QuadrotorParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 2usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[6usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 6usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 2usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn reset(&mut self) {
+            Quadrotor::reset(self)
+        }
     }
-    fn reset(&mut self) {
-        Quadrotor::reset(self)
-    }
-}
+};

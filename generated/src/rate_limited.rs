@@ -21,92 +21,24 @@ pub struct RateLimited<T = f64> {
 ///The states of [`RateLimited`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct RateLimitedState<S = f64> {
-    #[allow(missing_docs)]
+    ///State `h1`.
     pub h1: S,
-    #[allow(missing_docs)]
+    ///State `h2`.
     pub h2: S,
-}
-impl<S: Copy> RateLimitedState<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 2usize] {
-        [self.h1, self.h2]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 2usize]) -> Self {
-        Self {
-            h1: values[0usize],
-            h2: values[1usize],
-        }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for RateLimitedState<S> {
-    fn to_array(&self) -> [S; 2usize] {
-        RateLimitedState::to_array(self)
-    }
-    fn from_array(values: [S; 2usize]) -> Self {
-        RateLimitedState::from_array(values)
-    }
 }
 ///The inputs of [`RateLimited`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct RateLimitedInput<S = f64> {
-    #[allow(missing_docs)]
+    ///Input `q1`.
     pub q1: S,
-    #[allow(missing_docs)]
+    ///Input `q2`.
     pub q2: S,
-}
-impl<S: Copy> RateLimitedInput<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 2usize] {
-        [self.q1, self.q2]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 2usize]) -> Self {
-        Self {
-            q1: values[0usize],
-            q2: values[1usize],
-        }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for RateLimitedInput<S> {
-    fn to_array(&self) -> [S; 2usize] {
-        RateLimitedInput::to_array(self)
-    }
-    fn from_array(values: [S; 2usize]) -> Self {
-        RateLimitedInput::from_array(values)
-    }
 }
 ///The run-time parameters of [`RateLimited`], given at each solve.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RateLimitedParams<S = f64> {
-    #[allow(missing_docs)]
+    ///Run-time parameter `dq_max`.
     pub dq_max: S,
-}
-impl<S: Copy + Default> Default for RateLimitedParams<S> {
-    fn default() -> Self {
-        Self { dq_max: S::default() }
-    }
-}
-impl<S: Copy> RateLimitedParams<S> {
-    /// The scalar parameters in declaration order.
-    pub fn scalars(&self) -> [S; 1usize] {
-        [self.dq_max]
-    }
-}
-impl<S: Copy + Default> RateLimitedParams<S> {
-    /// Parameters with these scalars (in declaration order) and empty arrays.
-    #[allow(unused_variables)]
-    pub fn from_scalars(values: [S; 1usize]) -> Self {
-        Self { dq_max: values[0usize] }
-    }
-}
-impl<S: ::mpc_runtime::Real> RateLimitedParams<S> {
-    /// Whether every scalar and every entry in use is finite.
-    pub fn is_finite(&self) -> bool {
-        self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
-    }
 }
 ///What [`RateLimited`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..12`), over the columns `[h1, h2]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -118,24 +50,6 @@ pub struct RateLimitedReference<S = f64> {
     /// The input applied before this step: the increments' starting point.
     pub previous_input: RateLimitedInput<S>,
 }
-impl<S: Copy + Default> Default for RateLimitedReference<S> {
-    fn default() -> Self {
-        Self {
-            track: [[S::default(); 2usize]; 12usize],
-            input: Default::default(),
-            previous_input: Default::default(),
-        }
-    }
-}
-impl<S: Copy + Default> RateLimitedReference<S> {
-    /// The same reference row at every stage.
-    pub fn constant(row: [S; 2usize]) -> Self {
-        Self {
-            track: [row; 12usize],
-            ..Default::default()
-        }
-    }
-}
 ///The answer of [`RateLimited::solve`].
 pub type RateLimitedStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
@@ -144,189 +58,6 @@ pub type RateLimitedStep<T = f64> = ::mpc_runtime::mpc::Step<
     4usize,
     0usize,
 >;
-impl RateLimited {
-    /// Number of states.
-    pub const STATES: usize = 2usize;
-    /// Number of inputs.
-    pub const INPUTS: usize = 2usize;
-    /// Number of scalar run-time parameters.
-    pub const PARAMS: usize = 1usize;
-    /// Prediction horizon `Np`.
-    pub const HORIZON: usize = 12usize;
-    /// Control moves `Nc` (the last one held to `Np`).
-    pub const MOVES: usize = 4usize;
-    /// Columns of the reference window.
-    pub const REFERENCE: usize = 2usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 0usize;
-    /// Slack variables (one per soft bound, side and stage).
-    pub const SLACKS: usize = 0usize;
-    /// Variables of the condensed QP: the moves, then the slacks.
-    pub const QP_VARIABLES: usize = 8usize;
-    /// General rows of the condensed QP: the soft rows, then the increment rows.
-    pub const QP_ROWS: usize = 6usize;
-    ///The declared continuous dynamics: `x' = f(x, u, p)`.
-    #[allow(unused_variables, clippy::all)]
-    pub fn dynamics<S: ::mpc_runtime::Scalar>(
-        x: &[S; 2usize],
-        u: &[S; 2usize],
-        p: &[S; 1usize],
-    ) -> [S; 2usize] {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        let t10: S = u[0] + (t0 * S::constant(-0.5) + t1 * S::constant(0.2));
-        let t16: S = u[1] + (t0 * S::constant(0.3) - t1 * S::constant(0.4));
-        [t10, t16]
-    }
-    /// The discrete model over one sample: the declared dynamics, discretised.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn step<S: ::mpc_runtime::Scalar>(
-        x: &[S; 2usize],
-        u: &[S; 2usize],
-        p: &[S; 1usize],
-    ) -> [S; 2usize] {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        let t19: S = t0
-            + (u[0] + (t0 * S::constant(-0.5) + t1 * S::constant(0.2)))
-                * S::constant(0.1);
-        let t21: S = t1
-            + (u[1] + (t0 * S::constant(0.3) - t1 * S::constant(0.4)))
-                * S::constant(0.1);
-        [t19, t21]
-    }
-    /// The declared outputs.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn outputs<S: ::mpc_runtime::Scalar>(
-        x: &[S; 2usize],
-        p: &[S; 1usize],
-    ) -> [S; 0usize] {
-        []
-    }
-    ///The step and its Jacobian's 0 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn linearize<S: ::mpc_runtime::Scalar>(
-        x: &[S; 2usize],
-        u: &[S; 2usize],
-        p: &[S; 1usize],
-    ) -> ([S; 2usize], [S; 0usize]) {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        let t19: S = t0
-            + (u[0] + (t0 * S::constant(-0.5) + t1 * S::constant(0.2)))
-                * S::constant(0.1);
-        let t21: S = t1
-            + (u[1] + (t0 * S::constant(0.3) - t1 * S::constant(0.4)))
-                * S::constant(0.1);
-        ([t19, t21], [])
-    }
-    ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn observe<S: ::mpc_runtime::Scalar>(
-        x: &[S; 2usize],
-        p: &[S; 1usize],
-    ) -> ([S; 2usize], [S; 0usize]) {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        ([t0, t1], [])
-    }
-    /// The observed quantities alone (what the objective needs).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn observed<S: ::mpc_runtime::Scalar>(
-        x: &[S; 2usize],
-        p: &[S; 1usize],
-    ) -> [S; 2usize] {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        [t0, t1]
-    }
-}
-impl<T> ::mpc_runtime::mpc::Model for RateLimited<T> {
-    const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
-        name: "RateLimited",
-        states: &["h1", "h2"],
-        inputs: &["q1", "q2"],
-        params: &["dq_max"],
-        outputs: &[],
-        prediction: 12usize,
-        control: 4usize,
-        reference: &[
-            ::mpc_runtime::mpc::Quantity::State(0usize),
-            ::mpc_runtime::mpc::Quantity::State(1usize),
-        ],
-        track: &[
-            (::mpc_runtime::mpc::Quantity::State(0usize), 5f64),
-            (::mpc_runtime::mpc::Quantity::State(1usize), 5f64),
-        ],
-        terminal: &[],
-        input_weight: &[0.01f64, 0.01f64],
-        input_rate_weight: &[0.1f64, 0.1f64],
-        bounds: &[
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
-                lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
-                upper: ::mpc_runtime::mpc::Limit::Constant(2f64),
-                soft: None,
-            },
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
-                lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
-                upper: ::mpc_runtime::mpc::Limit::Constant(2f64),
-                soft: None,
-            },
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::InputRate(0usize),
-                lower: ::mpc_runtime::mpc::Limit::Runtime {
-                    index: 0usize,
-                    negated: true,
-                },
-                upper: ::mpc_runtime::mpc::Limit::Runtime {
-                    index: 0usize,
-                    negated: false,
-                },
-                soft: None,
-            },
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::InputRate(1usize),
-                lower: ::mpc_runtime::mpc::Limit::Runtime {
-                    index: 0usize,
-                    negated: true,
-                },
-                upper: ::mpc_runtime::mpc::Limit::Runtime {
-                    index: 0usize,
-                    negated: false,
-                },
-                soft: None,
-            },
-        ],
-        penalties: &[],
-        arrays: &[],
-        mode: ::mpc_runtime::mpc::Mode::Qp,
-        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
-    };
-    fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
-        let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
-        let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
-        let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
-        next.copy_from_slice(&RateLimited::step(&x, &u, &p));
-    }
-    fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
-        let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
-        y.copy_from_slice(&RateLimited::outputs(&x, &p));
-    }
-    #[allow(unused_variables)]
-    fn penalty<S: ::mpc_runtime::Scalar>(j: usize, x: &[S], p: &[S], entry: &[S]) -> S {
-        let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
-        panic!("{} has no penalty {j}", "RateLimited")
-    }
-}
 ///The kernels of [`RateLimited`]'s problem and their workspace.
 #[derive(Clone, Debug)]
 struct RateLimitedKernels<T> {
@@ -336,870 +67,1163 @@ struct RateLimitedKernels<T> {
     obs_jac: [[T; 0usize]; 12usize],
     factor: ::mpc_runtime::qp::QpFactor<T, 8usize>,
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for RateLimitedKernels<T> {
-    fn default() -> Self {
-        Self {
-            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 13usize],
-            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 12usize],
-            obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 12usize],
-            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 12usize],
-            factor: ::mpc_runtime::__private::block_factor(
-                &RateLimited::FACTOR,
-                RateLimited::SLACK_FACTOR,
-            ),
-        }
-    }
-}
 #[allow(clippy::all, unused_variables, unused_mut)]
-impl<
-    T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-> ::mpc_runtime::__private::Kernels<T, 2usize, 4usize, 8usize, 6usize>
-for RateLimitedKernels<T> {
-    type State = RateLimitedState<T>;
-    type Reference = RateLimitedReference<T>;
-    type Params = RateLimitedParams<T>;
-    type States = [[T; 2usize]; 12usize];
-    const LINEARIZATION_OPERATIONS: usize = RateLimited::GENERATED_OPERATIONS;
-    const GRADIENT_OPERATIONS: usize = RateLimited::GRADIENT_OPERATIONS;
-    const OBJECTIVE_OPERATIONS: usize = RateLimited::OBJECTIVE_OPERATIONS;
-    fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 6usize>) {
-        qp.h[0][0] = T::constant(1.182184704265502);
-        qp.h[1][0] = T::constant(0.1811768896754973);
-        qp.h[0][1] = T::constant(0.1811768896754973);
-        qp.h[1][1] = T::constant(1.2411566986777387);
-        qp.h[2][0] = T::constant(0.4915317197768453);
-        qp.h[0][2] = T::constant(0.4915317197768453);
-        qp.h[2][1] = T::constant(0.1671001899584653);
-        qp.h[1][2] = T::constant(0.1671001899584653);
-        qp.h[2][2] = T::constant(1.1429070060204276);
-        qp.h[3][0] = T::constant(0.17431901591662544);
-        qp.h[0][3] = T::constant(0.17431901591662544);
-        qp.h[3][1] = T::constant(0.5477236404985101);
-        qp.h[1][3] = T::constant(0.5477236404985101);
-        qp.h[3][2] = T::constant(0.15900213524797574);
-        qp.h[2][3] = T::constant(0.15900213524797574);
-        qp.h[3][3] = T::constant(1.195566247701615);
-        qp.h[4][0] = T::constant(0.6227023047051489);
-        qp.h[0][4] = T::constant(0.6227023047051489);
-        qp.h[4][1] = T::constant(0.15245169315906448);
-        qp.h[1][4] = T::constant(0.15245169315906448);
-        qp.h[4][2] = T::constant(0.45088946864403223);
-        qp.h[2][4] = T::constant(0.45088946864403223);
-        qp.h[4][3] = T::constant(0.14524364977727486);
-        qp.h[3][4] = T::constant(0.14524364977727486);
-        qp.h[4][4] = T::constant(1.1008169633585176);
-        qp.h[5][0] = T::constant(0.16548434356512753);
-        qp.h[0][5] = T::constant(0.16548434356512753);
-        qp.h[5][1] = T::constant(0.675702715245134);
-        qp.h[1][5] = T::constant(0.675702715245134);
-        qp.h[5][2] = T::constant(0.15206702695322408);
-        qp.h[2][5] = T::constant(0.15206702695322408);
-        qp.h[5][3] = T::constant(0.5006889319854892);
-        qp.h[3][5] = T::constant(0.5006889319854892);
-        qp.h[5][4] = T::constant(0.13711178178135883);
-        qp.h[4][5] = T::constant(0.13711178178135883);
-        qp.h[5][5] = T::constant(1.1470278086977728);
-        qp.h[6][0] = T::constant(2.7278534123170672);
-        qp.h[0][6] = T::constant(2.7278534123170672);
-        qp.h[6][1] = T::constant(0.6762149355863833);
-        qp.h[1][6] = T::constant(0.6762149355863833);
-        qp.h[6][2] = T::constant(2.8510564272073657);
-        qp.h[2][6] = T::constant(2.8510564272073657);
-        qp.h[6][3] = T::constant(0.6449935490023294);
-        qp.h[3][6] = T::constant(0.6449935490023294);
-        qp.h[6][4] = T::constant(2.7818568835297355);
-        qp.h[4][6] = T::constant(2.7818568835297355);
-        qp.h[6][5] = T::constant(0.6097462618038902);
-        qp.h[5][6] = T::constant(0.6097462618038902);
-        qp.h[6][6] = T::constant(21.706172232784834);
-        qp.h[7][0] = T::constant(0.8394130686211416);
-        qp.h[0][7] = T::constant(0.8394130686211416);
-        qp.h[7][1] = T::constant(2.997552485420968);
-        qp.h[1][7] = T::constant(2.997552485420968);
-        qp.h[7][2] = T::constant(0.7855057837542978);
-        qp.h[2][7] = T::constant(0.7855057837542978);
-        qp.h[7][3] = T::constant(3.1060858018186273);
-        qp.h[3][7] = T::constant(3.1060858018186273);
-        qp.h[7][4] = T::constant(0.7251513916497334);
-        qp.h[4][7] = T::constant(0.7251513916497334);
-        qp.h[7][5] = T::constant(3.020398722901701);
-        qp.h[5][7] = T::constant(3.020398722901701);
-        qp.h[7][6] = T::constant(3.201340956955231);
-        qp.h[6][7] = T::constant(3.201340956955231);
-        qp.h[7][7] = T::constant(22.881137862663106);
-        for j in 1..4usize {
-            let r = 0usize + (j - 1) * 2usize + 0usize;
-            qp.a[r][j * 2usize + 0usize] = <T as ::mpc_runtime::Real>::ONE;
-            qp.a[r][(j - 1) * 2usize + 0usize] = -<T as ::mpc_runtime::Real>::ONE;
+const _: () = {
+    impl<S: Copy> RateLimitedState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 2usize] {
+            [self.h1, self.h2]
         }
-        for j in 1..4usize {
-            let r = 0usize + (j - 1) * 2usize + 1usize;
-            qp.a[r][j * 2usize + 1usize] = <T as ::mpc_runtime::Real>::ONE;
-            qp.a[r][(j - 1) * 2usize + 1usize] = -<T as ::mpc_runtime::Real>::ONE;
-        }
-    }
-    fn check(
-        state: &RateLimitedState<T>,
-        reference: &RateLimitedReference<T>,
-        params: &RateLimitedParams<T>,
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
-        use ::mpc_runtime::mpc::{Argument, SolveError};
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
-        if !finite(&state.to_array()) {
-            return Err(SolveError::NonFinite(Argument::State));
-        }
-        if !reference.track.iter().all(|r| finite(r))
-            || !finite(&reference.input.to_array())
-        {
-            return Err(SolveError::NonFinite(Argument::Reference));
-        }
-        if !finite(&reference.previous_input.to_array()) {
-            return Err(SolveError::NonFinite(Argument::PreviousInput));
-        }
-        if !params.is_finite() {
-            return Err(SolveError::NonFinite(Argument::Params));
-        }
-        Ok(())
-    }
-    #[inline(always)]
-    fn linearize(
-        &mut self,
-        moves: &[[T; 2usize]; 4usize],
-        state: &RateLimitedState<T>,
-        reference: &RateLimitedReference<T>,
-        params: &RateLimitedParams<T>,
-    ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
-        };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..12usize {
-            let u = moves[k.min(3usize)];
-            let next = RateLimited::step(&self.xbar[k], &u, &p);
-            let (obs, obs_jac) = RateLimited::observe(&next, &p);
-            finite_model = finite_model & finite(&next) & finite(&obs)
-                & finite(&obs_jac);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(5.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(5.0) * e * e;
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            self.xbar[k + 1] = next;
-        }
-        for j in 0..4usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.01) * e * e + T::constant(0.1) * d * d;
-        }
-        for j in 0..4usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost += T::constant(0.01) * e * e + T::constant(0.1) * d * d;
-        }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        Ok(cost)
-    }
-    #[inline(always)]
-    fn condense(
-        &mut self,
-        qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 6usize>,
-        moves: &[[T; 2usize]; 4usize],
-        reference: &RateLimitedReference<T>,
-    ) {
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        {
-            let c0: T = moves[0][0];
-            let c1: T = moves[0][1];
-            let c2: T = moves[1][0];
-            let c3: T = moves[1][1];
-            let c4: T = moves[2][0];
-            let c5: T = moves[2][1];
-            let c6: T = moves[3][0];
-            let c7: T = moves[3][1];
-            let c15: T = uref[0] * T::constant(-0.02);
-            let c19: T = uref[1] * T::constant(-0.02);
-            let c25: T = c2 * T::constant(-0.2);
-            let c29: T = c3 * T::constant(-0.2);
-            let c35: T = c4 * T::constant(-0.2);
-            let c41: T = c5 * T::constant(-0.2);
-            let c99: T = self.obs[1][0] - reference.track[1][0];
-            let c111: T = self.obs[1][1] - reference.track[1][1];
-            let c155: T = self.obs[2][0] - reference.track[2][0];
-            let c181: T = self.obs[2][1] - reference.track[2][1];
-            let c246: T = self.obs[3][0] - reference.track[3][0];
-            let c285: T = self.obs[3][1] - reference.track[3][1];
-            let c368: T = self.obs[4][0] - reference.track[4][0];
-            let c430: T = self.obs[4][1] - reference.track[4][1];
-            let c555: T = self.obs[5][0] - reference.track[5][0];
-            let c628: T = self.obs[5][1] - reference.track[5][1];
-            let c761: T = self.obs[6][0] - reference.track[6][0];
-            let c834: T = self.obs[6][1] - reference.track[6][1];
-            let c969: T = self.obs[7][0] - reference.track[7][0];
-            let c1042: T = self.obs[7][1] - reference.track[7][1];
-            let c1175: T = self.obs[8][0] - reference.track[8][0];
-            let c1248: T = self.obs[8][1] - reference.track[8][1];
-            let c1382: T = self.obs[9][0] - reference.track[9][0];
-            let c1455: T = self.obs[9][1] - reference.track[9][1];
-            let c1589: T = self.obs[10][0] - reference.track[10][0];
-            let c1662: T = self.obs[10][1] - reference.track[10][1];
-            let c1796: T = self.obs[11][0] - reference.track[11][0];
-            let c1869: T = self.obs[11][1] - reference.track[11][1];
-            let c1872: T = c15 + uprev[0] * T::constant(-0.2)
-                + c0 * T::constant(0.42000000000000004) + c25
-                + (self.obs[0][0] - reference.track[0][0]) + T::constant(0.95) * c99
-                + T::constant(0.03) * c111 + c155 * T::constant(0.9031)
-                + c181 * T::constant(0.0573) + c246 * T::constant(0.859091)
-                + c285 * T::constant(0.082101) + c368 * T::constant(0.81777847)
-                + c430 * T::constant(0.10458968999999999)
-                + c555 * T::constant(0.7789813403)
-                + c628 * T::constant(0.12493945649999998)
-                + c761 * T::constant(0.742531062415)
-                + c834 * T::constant(0.14331131844899997)
-                + c969 * T::constant(0.7082707356632301)
-                + c1042 * T::constant(0.15985479758348994)
-                + c1175 * T::constant(0.6760542948317384)
-                + c1248 * T::constant(0.17470872775004725)
-                + c1382 * T::constant(0.6457457546451526)
-                + c1455 * T::constant(0.1880020074849975)
-                + c1589 * T::constant(0.6172185070625948)
-                + c1662 * T::constant(0.1998542998249522)
-                + c1796 * T::constant(0.5903546677059641)
-                + c1869 * T::constant(0.21037668304383195);
-            let c1877: T = c19 + uprev[1] * T::constant(-0.2)
-                + c1 * T::constant(0.42000000000000004) + c29
-                + (self.obs[0][1] - reference.track[0][1])
-                + T::constant(0.020000000000000004) * c99 + T::constant(0.96) * c111
-                + c155 * T::constant(0.03820000000000001)
-                + c181 * T::constant(0.9221999999999999)
-                + c246 * T::constant(0.05473400000000002) + c285 * T::constant(0.886458)
-                + c368 * T::constant(0.06972646000000002) + c430 * T::constant(0.8526417)
-                + c555 * T::constant(0.08329297100000001)
-                + c628 * T::constant(0.8206278257999999)
-                + c761 * T::constant(0.09554087896600003)
-                + c834 * T::constant(0.7903015018979999)
-                + c969 * T::constant(0.10656986505566)
-                + c1042 * T::constant(0.76155566819106)
-                + c1175 * T::constant(0.1164724851666982)
-                + c1248 * T::constant(0.7342905374150874)
-                + c1382 * T::constant(0.12533467165666504)
-                + c1455 * T::constant(0.7084130904734849)
-                + c1589 * T::constant(0.1332361998833015)
-                + c1662 * T::constant(0.6838366070042455)
-                + c1796 * T::constant(0.14025112202922133)
-                + c1869 * T::constant(0.6604802287205747);
-            let c1883: T = c15 + c0 * T::constant(-0.2)
-                + c2 * T::constant(0.42000000000000004) + c35 + c99
-                + T::constant(0.95) * c155 + T::constant(0.03) * c181
-                + T::constant(0.9031) * c246 + T::constant(0.0573) * c285
-                + T::constant(0.859091) * c368 + T::constant(0.082101) * c430
-                + T::constant(0.81777847) * c555
-                + T::constant(0.10458968999999999) * c628
-                + T::constant(0.7789813403) * c761
-                + T::constant(0.12493945649999998) * c834
-                + T::constant(0.742531062415) * c969
-                + T::constant(0.14331131844899997) * c1042
-                + T::constant(0.7082707356632301) * c1175
-                + T::constant(0.15985479758348994) * c1248
-                + T::constant(0.6760542948317384) * c1382
-                + T::constant(0.17470872775004725) * c1455
-                + T::constant(0.6457457546451526) * c1589
-                + T::constant(0.1880020074849975) * c1662
-                + T::constant(0.6172185070625948) * c1796
-                + T::constant(0.1998542998249522) * c1869;
-            let c1889: T = c19 + c1 * T::constant(-0.2)
-                + c3 * T::constant(0.42000000000000004) + c41 + c111
-                + T::constant(0.020000000000000004) * c155 + T::constant(0.96) * c181
-                + T::constant(0.03820000000000001) * c246
-                + T::constant(0.9221999999999999) * c285
-                + T::constant(0.05473400000000002) * c368 + T::constant(0.886458) * c430
-                + T::constant(0.06972646000000002) * c555 + T::constant(0.8526417) * c628
-                + T::constant(0.08329297100000001) * c761
-                + T::constant(0.8206278257999999) * c834
-                + T::constant(0.09554087896600003) * c969
-                + T::constant(0.7903015018979999) * c1042
-                + T::constant(0.10656986505566) * c1175
-                + T::constant(0.76155566819106) * c1248
-                + T::constant(0.1164724851666982) * c1382
-                + T::constant(0.7342905374150874) * c1455
-                + T::constant(0.12533467165666504) * c1589
-                + T::constant(0.7084130904734849) * c1662
-                + T::constant(0.1332361998833015) * c1796
-                + T::constant(0.6838366070042455) * c1869;
-            let c1895: T = c15 + c25 + c4 * T::constant(0.42000000000000004)
-                + c6 * T::constant(-0.2) + c155 + T::constant(0.95) * c246
-                + T::constant(0.03) * c285 + T::constant(0.9031) * c368
-                + T::constant(0.0573) * c430 + T::constant(0.859091) * c555
-                + T::constant(0.082101) * c628 + T::constant(0.81777847) * c761
-                + T::constant(0.10458968999999999) * c834
-                + T::constant(0.7789813403) * c969
-                + T::constant(0.12493945649999998) * c1042
-                + T::constant(0.742531062415) * c1175
-                + T::constant(0.14331131844899997) * c1248
-                + T::constant(0.7082707356632301) * c1382
-                + T::constant(0.15985479758348994) * c1455
-                + T::constant(0.6760542948317384) * c1589
-                + T::constant(0.17470872775004725) * c1662
-                + T::constant(0.6457457546451526) * c1796
-                + T::constant(0.1880020074849975) * c1869;
-            let c1901: T = c19 + c29 + c5 * T::constant(0.42000000000000004)
-                + c7 * T::constant(-0.2) + c181
-                + T::constant(0.020000000000000004) * c246 + T::constant(0.96) * c285
-                + T::constant(0.03820000000000001) * c368
-                + T::constant(0.9221999999999999) * c430
-                + T::constant(0.05473400000000002) * c555 + T::constant(0.886458) * c628
-                + T::constant(0.06972646000000002) * c761 + T::constant(0.8526417) * c834
-                + T::constant(0.08329297100000001) * c969
-                + T::constant(0.8206278257999999) * c1042
-                + T::constant(0.09554087896600003) * c1175
-                + T::constant(0.7903015018979999) * c1248
-                + T::constant(0.10656986505566) * c1382
-                + T::constant(0.76155566819106) * c1455
-                + T::constant(0.1164724851666982) * c1589
-                + T::constant(0.7342905374150874) * c1662
-                + T::constant(0.12533467165666504) * c1796
-                + T::constant(0.7084130904734849) * c1869;
-            let c1908: T = c15 + c35 + c6 * T::constant(0.22) + c246
-                + c368 * T::constant(1.9500000000000002) + T::constant(0.03) * c430
-                + c555 * T::constant(2.8531) + c628 * T::constant(0.0873)
-                + c761 * T::constant(3.7121910000000002) + c834 * T::constant(0.169401)
-                + c969 * T::constant(4.52996947) + c1042 * T::constant(0.27399069)
-                + c1175 * T::constant(5.308950810300001)
-                + c1248 * T::constant(0.3989301465) + c1382 * T::constant(6.051481872715)
-                + c1455 * T::constant(0.542241464949)
-                + c1589 * T::constant(6.75975260837823)
-                + c1662 * T::constant(0.70209626253249)
-                + c1796 * T::constant(7.435806903209967)
-                + c1869 * T::constant(0.8768049902825372);
-            let c1925: T = c19 + c41 + c7 * T::constant(0.22) + c285
-                + T::constant(0.020000000000000004) * c368 + c430 * T::constant(1.96)
-                + c555 * T::constant(0.058200000000000016) + c628 * T::constant(2.8822)
-                + c761 * T::constant(0.11293400000000002)
-                + c834 * T::constant(3.7686580000000003)
-                + c969 * T::constant(0.18266046000000005)
-                + c1042 * T::constant(4.6212997)
-                + c1175 * T::constant(0.2659534310000001)
-                + c1248 * T::constant(5.4419275258)
-                + c1382 * T::constant(0.36149430996600007)
-                + c1455 * T::constant(6.232229027698)
-                + c1589 * T::constant(0.4680641750216601)
-                + c1662 * T::constant(6.993784695889059)
-                + c1796 * T::constant(0.5845366601883583)
-                + c1869 * T::constant(7.728075233304146);
-            qp.g[0] = c1872;
-            qp.g[1] = c1877;
-            qp.g[2] = c1883;
-            qp.g[3] = c1889;
-            qp.g[4] = c1895;
-            qp.g[5] = c1901;
-            qp.g[6] = c1908;
-            qp.g[7] = c1925;
-        }
-    }
-    #[inline(always)]
-    fn bounds(
-        &self,
-        qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 6usize>,
-        reference: &RateLimitedReference<T>,
-        params: &RateLimitedParams<T>,
-    ) {
-        let p = params.scalars();
-        let uprev = reference.previous_input.to_array();
-        let lo: [T; 2usize] = [T::constant(0.0), T::constant(0.0)];
-        let hi: [T; 2usize] = [T::constant(2.0), T::constant(2.0)];
-        for j in 0..4usize {
-            for i in 0..2usize {
-                qp.lb[j * 2usize + i] = lo[i];
-                qp.ub[j * 2usize + i] = hi[i];
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 2usize]) -> Self {
+            Self {
+                h1: values[0usize],
+                h2: values[1usize],
             }
         }
-        qp.lb[0usize] = ::mpc_runtime::Real::max(
-            qp.lb[0usize],
-            uprev[0usize] + -p[0usize],
-        );
-        for j in 1..4usize {
-            qp.lba[0usize + (j - 1) * 2usize + 0usize] = -p[0usize];
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for RateLimitedState<S> {
+        fn to_array(&self) -> [S; 2usize] {
+            RateLimitedState::to_array(self)
         }
-        qp.ub[0usize] = ::mpc_runtime::Real::min(
-            qp.ub[0usize],
-            uprev[0usize] + p[0usize],
-        );
-        for j in 1..4usize {
-            qp.uba[0usize + (j - 1) * 2usize + 0usize] = p[0usize];
-        }
-        qp.lb[1usize] = ::mpc_runtime::Real::max(
-            qp.lb[1usize],
-            uprev[1usize] + -p[0usize],
-        );
-        for j in 1..4usize {
-            qp.lba[0usize + (j - 1) * 2usize + 1usize] = -p[0usize];
-        }
-        qp.ub[1usize] = ::mpc_runtime::Real::min(
-            qp.ub[1usize],
-            uprev[1usize] + p[0usize],
-        );
-        for j in 1..4usize {
-            qp.uba[0usize + (j - 1) * 2usize + 1usize] = p[0usize];
+        fn from_array(values: [S; 2usize]) -> Self {
+            RateLimitedState::from_array(values)
         }
     }
-    fn increment_limits(params: &RateLimitedParams<T>) -> [(T, T); 2usize] {
-        let p = params.scalars();
-        let (lo, hi): ([T; 2usize], [T; 2usize]) = (
-            [-p[0usize], -p[0usize]],
-            [p[0usize], p[0usize]],
-        );
-        ::core::array::from_fn(|i| (lo[i], hi[i]))
+    impl<S: Copy> RateLimitedInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 2usize] {
+            [self.q1, self.q2]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 2usize]) -> Self {
+            Self {
+                q1: values[0usize],
+                q2: values[1usize],
+            }
+        }
     }
-    fn value_and_gradient(
-        &mut self,
-        moves: &[[T; 2usize]; 4usize],
-        state: &RateLimitedState<T>,
-        reference: &RateLimitedReference<T>,
-        params: &RateLimitedParams<T>,
-    ) -> Result<(T, [[T; 2usize]; 4usize]), ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for RateLimitedInput<S> {
+        fn to_array(&self) -> [S; 2usize] {
+            RateLimitedInput::to_array(self)
+        }
+        fn from_array(values: [S; 2usize]) -> Self {
+            RateLimitedInput::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for RateLimitedParams<S> {
+        fn default() -> Self {
+            Self { dq_max: S::default() }
+        }
+    }
+    impl<S: Copy> RateLimitedParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 1usize] {
+            [self.dq_max]
+        }
+    }
+    impl<S: Copy + Default> RateLimitedParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 1usize]) -> Self {
+            Self { dq_max: values[0usize] }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> RateLimitedParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for RateLimitedReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 2usize]; 12usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> RateLimitedReference<S> {
+        /// The same reference row at every stage.
+        pub fn constant(row: [S; 2usize]) -> Self {
+            Self {
+                track: [row; 12usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl RateLimited {
+        /// Number of states.
+        pub const STATES: usize = 2usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 2usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 1usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 12usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 4usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 2usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 0usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 0usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 8usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 6usize;
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 2usize],
+            p: &[S; 1usize],
+        ) -> [S; 2usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t10: S = u[0] + (t0 * S::constant(-0.5) + t1 * S::constant(0.2));
+            let t16: S = u[1] + (t0 * S::constant(0.3) - t1 * S::constant(0.4));
+            [t10, t16]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 2usize],
+            p: &[S; 1usize],
+        ) -> [S; 2usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t19: S = t0
+                + (u[0] + (t0 * S::constant(-0.5) + t1 * S::constant(0.2)))
+                    * S::constant(0.1);
+            let t21: S = t1
+                + (u[1] + (t0 * S::constant(0.3) - t1 * S::constant(0.4)))
+                    * S::constant(0.1);
+            [t19, t21]
+        }
+        /// The declared outputs.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            p: &[S; 1usize],
+        ) -> [S; 0usize] {
+            []
+        }
+        ///The step and its Jacobian's 0 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 2usize],
+            p: &[S; 1usize],
+        ) -> ([S; 2usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t19: S = t0
+                + (u[0] + (t0 * S::constant(-0.5) + t1 * S::constant(0.2)))
+                    * S::constant(0.1);
+            let t21: S = t1
+                + (u[1] + (t0 * S::constant(0.3) - t1 * S::constant(0.4)))
+                    * S::constant(0.1);
+            ([t19, t21], [])
+        }
+        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            p: &[S; 1usize],
+        ) -> ([S; 2usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            ([t0, t1], [])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            p: &[S; 1usize],
+        ) -> [S; 2usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            [t0, t1]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for RateLimited<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "RateLimited",
+            states: &["h1", "h2"],
+            inputs: &["q1", "q2"],
+            params: &["dq_max"],
+            outputs: &[],
+            prediction: 12usize,
+            control: 4usize,
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::State(0usize),
+                ::mpc_runtime::mpc::Quantity::State(1usize),
+            ],
+            track: &[
+                (::mpc_runtime::mpc::Quantity::State(0usize), 5f64),
+                (::mpc_runtime::mpc::Quantity::State(1usize), 5f64),
+            ],
+            terminal: &[],
+            input_weight: &[0.01f64, 0.01f64],
+            input_rate_weight: &[0.1f64, 0.1f64],
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(2f64),
+                    soft: None,
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(2f64),
+                    soft: None,
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::InputRate(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Runtime {
+                        index: 0usize,
+                        negated: true,
+                    },
+                    upper: ::mpc_runtime::mpc::Limit::Runtime {
+                        index: 0usize,
+                        negated: false,
+                    },
+                    soft: None,
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::InputRate(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Runtime {
+                        index: 0usize,
+                        negated: true,
+                    },
+                    upper: ::mpc_runtime::mpc::Limit::Runtime {
+                        index: 0usize,
+                        negated: false,
+                    },
+                    soft: None,
+                },
+            ],
+            penalties: &[],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Qp,
+            warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
         };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..12usize {
-            let (next, jac) = RateLimited::linearize(
-                &self.xbar[k],
-                &moves[k.min(3usize)],
-                &p,
-            );
-            self.jac[k] = jac;
-            let (obs, obs_jac) = RateLimited::observe(&next, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(5.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(5.0) * e * e;
-            finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
-                & finite(&obs_jac);
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            self.xbar[k + 1] = next;
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&RateLimited::step(&x, &u, &p));
         }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+            let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&RateLimited::outputs(&x, &p));
         }
-        let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 8usize];
-        let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
-        for k in (0..12usize).rev() {
-            let obs = &self.obs[k];
-            let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
-            dy[0usize] += T::constant(10.0) * (obs[0usize] - reference.track[k][0usize]);
-            dy[1usize] += T::constant(10.0) * (obs[1usize] - reference.track[k][1usize]);
-            let c: [[T; 2usize]; 2usize] = [
-                [T::constant(1.0), T::constant(0.0)],
-                [T::constant(0.0), T::constant(1.0)],
-            ];
-            for o in 0..2usize {
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
+            panic!("{} has no penalty {j}", "RateLimited")
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for RateLimitedKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 13usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 12usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 12usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 12usize],
+                factor: ::mpc_runtime::__private::block_factor(
+                    &RateLimited::FACTOR,
+                    RateLimited::SLACK_FACTOR,
+                ),
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private::Kernels<T, 2usize, 4usize, 8usize, 6usize>
+    for RateLimitedKernels<T> {
+        type State = RateLimitedState<T>;
+        type Reference = RateLimitedReference<T>;
+        type Params = RateLimitedParams<T>;
+        type States = [[T; 2usize]; 12usize];
+        const LINEARIZATION_OPERATIONS: usize = RateLimited::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = RateLimited::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = RateLimited::OBJECTIVE_OPERATIONS;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 6usize>) {
+            qp.h[0][0] = T::constant(1.182184704265502);
+            qp.h[1][0] = T::constant(0.1811768896754973);
+            qp.h[0][1] = T::constant(0.1811768896754973);
+            qp.h[1][1] = T::constant(1.2411566986777387);
+            qp.h[2][0] = T::constant(0.4915317197768453);
+            qp.h[0][2] = T::constant(0.4915317197768453);
+            qp.h[2][1] = T::constant(0.1671001899584653);
+            qp.h[1][2] = T::constant(0.1671001899584653);
+            qp.h[2][2] = T::constant(1.1429070060204276);
+            qp.h[3][0] = T::constant(0.17431901591662544);
+            qp.h[0][3] = T::constant(0.17431901591662544);
+            qp.h[3][1] = T::constant(0.5477236404985101);
+            qp.h[1][3] = T::constant(0.5477236404985101);
+            qp.h[3][2] = T::constant(0.15900213524797574);
+            qp.h[2][3] = T::constant(0.15900213524797574);
+            qp.h[3][3] = T::constant(1.195566247701615);
+            qp.h[4][0] = T::constant(0.6227023047051489);
+            qp.h[0][4] = T::constant(0.6227023047051489);
+            qp.h[4][1] = T::constant(0.15245169315906448);
+            qp.h[1][4] = T::constant(0.15245169315906448);
+            qp.h[4][2] = T::constant(0.45088946864403223);
+            qp.h[2][4] = T::constant(0.45088946864403223);
+            qp.h[4][3] = T::constant(0.14524364977727486);
+            qp.h[3][4] = T::constant(0.14524364977727486);
+            qp.h[4][4] = T::constant(1.1008169633585176);
+            qp.h[5][0] = T::constant(0.16548434356512753);
+            qp.h[0][5] = T::constant(0.16548434356512753);
+            qp.h[5][1] = T::constant(0.675702715245134);
+            qp.h[1][5] = T::constant(0.675702715245134);
+            qp.h[5][2] = T::constant(0.15206702695322408);
+            qp.h[2][5] = T::constant(0.15206702695322408);
+            qp.h[5][3] = T::constant(0.5006889319854892);
+            qp.h[3][5] = T::constant(0.5006889319854892);
+            qp.h[5][4] = T::constant(0.13711178178135883);
+            qp.h[4][5] = T::constant(0.13711178178135883);
+            qp.h[5][5] = T::constant(1.1470278086977728);
+            qp.h[6][0] = T::constant(2.7278534123170672);
+            qp.h[0][6] = T::constant(2.7278534123170672);
+            qp.h[6][1] = T::constant(0.6762149355863833);
+            qp.h[1][6] = T::constant(0.6762149355863833);
+            qp.h[6][2] = T::constant(2.8510564272073657);
+            qp.h[2][6] = T::constant(2.8510564272073657);
+            qp.h[6][3] = T::constant(0.6449935490023294);
+            qp.h[3][6] = T::constant(0.6449935490023294);
+            qp.h[6][4] = T::constant(2.7818568835297355);
+            qp.h[4][6] = T::constant(2.7818568835297355);
+            qp.h[6][5] = T::constant(0.6097462618038902);
+            qp.h[5][6] = T::constant(0.6097462618038902);
+            qp.h[6][6] = T::constant(21.706172232784834);
+            qp.h[7][0] = T::constant(0.8394130686211416);
+            qp.h[0][7] = T::constant(0.8394130686211416);
+            qp.h[7][1] = T::constant(2.997552485420968);
+            qp.h[1][7] = T::constant(2.997552485420968);
+            qp.h[7][2] = T::constant(0.7855057837542978);
+            qp.h[2][7] = T::constant(0.7855057837542978);
+            qp.h[7][3] = T::constant(3.1060858018186273);
+            qp.h[3][7] = T::constant(3.1060858018186273);
+            qp.h[7][4] = T::constant(0.7251513916497334);
+            qp.h[4][7] = T::constant(0.7251513916497334);
+            qp.h[7][5] = T::constant(3.020398722901701);
+            qp.h[5][7] = T::constant(3.020398722901701);
+            qp.h[7][6] = T::constant(3.201340956955231);
+            qp.h[6][7] = T::constant(3.201340956955231);
+            qp.h[7][7] = T::constant(22.881137862663106);
+            for j in 1..4usize {
+                let r = 0usize + (j - 1) * 2usize + 0usize;
+                qp.a[r][j * 2usize + 0usize] = <T as ::mpc_runtime::Real>::ONE;
+                qp.a[r][(j - 1) * 2usize + 0usize] = -<T as ::mpc_runtime::Real>::ONE;
+            }
+            for j in 1..4usize {
+                let r = 0usize + (j - 1) * 2usize + 1usize;
+                qp.a[r][j * 2usize + 1usize] = <T as ::mpc_runtime::Real>::ONE;
+                qp.a[r][(j - 1) * 2usize + 1usize] = -<T as ::mpc_runtime::Real>::ONE;
+            }
+        }
+        fn check(
+            state: &RateLimitedState<T>,
+            reference: &RateLimitedReference<T>,
+            params: &RateLimitedParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 2usize]; 4usize],
+            state: &RateLimitedState<T>,
+            reference: &RateLimitedReference<T>,
+            params: &RateLimitedParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..12usize {
+                let u = moves[k.min(3usize)];
+                let next = RateLimited::step(&self.xbar[k], &u, &p);
+                let (obs, obs_jac) = RateLimited::observe(&next, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(5.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(5.0) * e * e;
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..4usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.1) * d * d;
+            }
+            for j in 0..4usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.1) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 6usize>,
+            moves: &[[T; 2usize]; 4usize],
+            reference: &RateLimitedReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c0: T = moves[0][0];
+                let c1: T = moves[0][1];
+                let c2: T = moves[1][0];
+                let c3: T = moves[1][1];
+                let c4: T = moves[2][0];
+                let c5: T = moves[2][1];
+                let c6: T = moves[3][0];
+                let c7: T = moves[3][1];
+                let c15: T = uref[0] * T::constant(-0.02);
+                let c19: T = uref[1] * T::constant(-0.02);
+                let c25: T = c2 * T::constant(-0.2);
+                let c29: T = c3 * T::constant(-0.2);
+                let c35: T = c4 * T::constant(-0.2);
+                let c41: T = c5 * T::constant(-0.2);
+                let c99: T = self.obs[1][0] - reference.track[1][0];
+                let c111: T = self.obs[1][1] - reference.track[1][1];
+                let c155: T = self.obs[2][0] - reference.track[2][0];
+                let c181: T = self.obs[2][1] - reference.track[2][1];
+                let c246: T = self.obs[3][0] - reference.track[3][0];
+                let c285: T = self.obs[3][1] - reference.track[3][1];
+                let c368: T = self.obs[4][0] - reference.track[4][0];
+                let c430: T = self.obs[4][1] - reference.track[4][1];
+                let c555: T = self.obs[5][0] - reference.track[5][0];
+                let c628: T = self.obs[5][1] - reference.track[5][1];
+                let c761: T = self.obs[6][0] - reference.track[6][0];
+                let c834: T = self.obs[6][1] - reference.track[6][1];
+                let c969: T = self.obs[7][0] - reference.track[7][0];
+                let c1042: T = self.obs[7][1] - reference.track[7][1];
+                let c1175: T = self.obs[8][0] - reference.track[8][0];
+                let c1248: T = self.obs[8][1] - reference.track[8][1];
+                let c1382: T = self.obs[9][0] - reference.track[9][0];
+                let c1455: T = self.obs[9][1] - reference.track[9][1];
+                let c1589: T = self.obs[10][0] - reference.track[10][0];
+                let c1662: T = self.obs[10][1] - reference.track[10][1];
+                let c1796: T = self.obs[11][0] - reference.track[11][0];
+                let c1869: T = self.obs[11][1] - reference.track[11][1];
+                let c1872: T = c15 + uprev[0] * T::constant(-0.2)
+                    + c0 * T::constant(0.42000000000000004) + c25
+                    + (self.obs[0][0] - reference.track[0][0]) + T::constant(0.95) * c99
+                    + T::constant(0.03) * c111 + c155 * T::constant(0.9031)
+                    + c181 * T::constant(0.0573) + c246 * T::constant(0.859091)
+                    + c285 * T::constant(0.082101) + c368 * T::constant(0.81777847)
+                    + c430 * T::constant(0.10458968999999999)
+                    + c555 * T::constant(0.7789813403)
+                    + c628 * T::constant(0.12493945649999998)
+                    + c761 * T::constant(0.742531062415)
+                    + c834 * T::constant(0.14331131844899997)
+                    + c969 * T::constant(0.7082707356632301)
+                    + c1042 * T::constant(0.15985479758348994)
+                    + c1175 * T::constant(0.6760542948317384)
+                    + c1248 * T::constant(0.17470872775004725)
+                    + c1382 * T::constant(0.6457457546451526)
+                    + c1455 * T::constant(0.1880020074849975)
+                    + c1589 * T::constant(0.6172185070625948)
+                    + c1662 * T::constant(0.1998542998249522)
+                    + c1796 * T::constant(0.5903546677059641)
+                    + c1869 * T::constant(0.21037668304383195);
+                let c1877: T = c19 + uprev[1] * T::constant(-0.2)
+                    + c1 * T::constant(0.42000000000000004) + c29
+                    + (self.obs[0][1] - reference.track[0][1])
+                    + T::constant(0.020000000000000004) * c99 + T::constant(0.96) * c111
+                    + c155 * T::constant(0.03820000000000001)
+                    + c181 * T::constant(0.9221999999999999)
+                    + c246 * T::constant(0.05473400000000002)
+                    + c285 * T::constant(0.886458)
+                    + c368 * T::constant(0.06972646000000002)
+                    + c430 * T::constant(0.8526417)
+                    + c555 * T::constant(0.08329297100000001)
+                    + c628 * T::constant(0.8206278257999999)
+                    + c761 * T::constant(0.09554087896600003)
+                    + c834 * T::constant(0.7903015018979999)
+                    + c969 * T::constant(0.10656986505566)
+                    + c1042 * T::constant(0.76155566819106)
+                    + c1175 * T::constant(0.1164724851666982)
+                    + c1248 * T::constant(0.7342905374150874)
+                    + c1382 * T::constant(0.12533467165666504)
+                    + c1455 * T::constant(0.7084130904734849)
+                    + c1589 * T::constant(0.1332361998833015)
+                    + c1662 * T::constant(0.6838366070042455)
+                    + c1796 * T::constant(0.14025112202922133)
+                    + c1869 * T::constant(0.6604802287205747);
+                let c1883: T = c15 + c0 * T::constant(-0.2)
+                    + c2 * T::constant(0.42000000000000004) + c35 + c99
+                    + T::constant(0.95) * c155 + T::constant(0.03) * c181
+                    + T::constant(0.9031) * c246 + T::constant(0.0573) * c285
+                    + T::constant(0.859091) * c368 + T::constant(0.082101) * c430
+                    + T::constant(0.81777847) * c555
+                    + T::constant(0.10458968999999999) * c628
+                    + T::constant(0.7789813403) * c761
+                    + T::constant(0.12493945649999998) * c834
+                    + T::constant(0.742531062415) * c969
+                    + T::constant(0.14331131844899997) * c1042
+                    + T::constant(0.7082707356632301) * c1175
+                    + T::constant(0.15985479758348994) * c1248
+                    + T::constant(0.6760542948317384) * c1382
+                    + T::constant(0.17470872775004725) * c1455
+                    + T::constant(0.6457457546451526) * c1589
+                    + T::constant(0.1880020074849975) * c1662
+                    + T::constant(0.6172185070625948) * c1796
+                    + T::constant(0.1998542998249522) * c1869;
+                let c1889: T = c19 + c1 * T::constant(-0.2)
+                    + c3 * T::constant(0.42000000000000004) + c41 + c111
+                    + T::constant(0.020000000000000004) * c155 + T::constant(0.96) * c181
+                    + T::constant(0.03820000000000001) * c246
+                    + T::constant(0.9221999999999999) * c285
+                    + T::constant(0.05473400000000002) * c368
+                    + T::constant(0.886458) * c430
+                    + T::constant(0.06972646000000002) * c555
+                    + T::constant(0.8526417) * c628
+                    + T::constant(0.08329297100000001) * c761
+                    + T::constant(0.8206278257999999) * c834
+                    + T::constant(0.09554087896600003) * c969
+                    + T::constant(0.7903015018979999) * c1042
+                    + T::constant(0.10656986505566) * c1175
+                    + T::constant(0.76155566819106) * c1248
+                    + T::constant(0.1164724851666982) * c1382
+                    + T::constant(0.7342905374150874) * c1455
+                    + T::constant(0.12533467165666504) * c1589
+                    + T::constant(0.7084130904734849) * c1662
+                    + T::constant(0.1332361998833015) * c1796
+                    + T::constant(0.6838366070042455) * c1869;
+                let c1895: T = c15 + c25 + c4 * T::constant(0.42000000000000004)
+                    + c6 * T::constant(-0.2) + c155 + T::constant(0.95) * c246
+                    + T::constant(0.03) * c285 + T::constant(0.9031) * c368
+                    + T::constant(0.0573) * c430 + T::constant(0.859091) * c555
+                    + T::constant(0.082101) * c628 + T::constant(0.81777847) * c761
+                    + T::constant(0.10458968999999999) * c834
+                    + T::constant(0.7789813403) * c969
+                    + T::constant(0.12493945649999998) * c1042
+                    + T::constant(0.742531062415) * c1175
+                    + T::constant(0.14331131844899997) * c1248
+                    + T::constant(0.7082707356632301) * c1382
+                    + T::constant(0.15985479758348994) * c1455
+                    + T::constant(0.6760542948317384) * c1589
+                    + T::constant(0.17470872775004725) * c1662
+                    + T::constant(0.6457457546451526) * c1796
+                    + T::constant(0.1880020074849975) * c1869;
+                let c1901: T = c19 + c29 + c5 * T::constant(0.42000000000000004)
+                    + c7 * T::constant(-0.2) + c181
+                    + T::constant(0.020000000000000004) * c246 + T::constant(0.96) * c285
+                    + T::constant(0.03820000000000001) * c368
+                    + T::constant(0.9221999999999999) * c430
+                    + T::constant(0.05473400000000002) * c555
+                    + T::constant(0.886458) * c628
+                    + T::constant(0.06972646000000002) * c761
+                    + T::constant(0.8526417) * c834
+                    + T::constant(0.08329297100000001) * c969
+                    + T::constant(0.8206278257999999) * c1042
+                    + T::constant(0.09554087896600003) * c1175
+                    + T::constant(0.7903015018979999) * c1248
+                    + T::constant(0.10656986505566) * c1382
+                    + T::constant(0.76155566819106) * c1455
+                    + T::constant(0.1164724851666982) * c1589
+                    + T::constant(0.7342905374150874) * c1662
+                    + T::constant(0.12533467165666504) * c1796
+                    + T::constant(0.7084130904734849) * c1869;
+                let c1908: T = c15 + c35 + c6 * T::constant(0.22) + c246
+                    + c368 * T::constant(1.9500000000000002) + T::constant(0.03) * c430
+                    + c555 * T::constant(2.8531) + c628 * T::constant(0.0873)
+                    + c761 * T::constant(3.7121910000000002)
+                    + c834 * T::constant(0.169401) + c969 * T::constant(4.52996947)
+                    + c1042 * T::constant(0.27399069)
+                    + c1175 * T::constant(5.308950810300001)
+                    + c1248 * T::constant(0.3989301465)
+                    + c1382 * T::constant(6.051481872715)
+                    + c1455 * T::constant(0.542241464949)
+                    + c1589 * T::constant(6.75975260837823)
+                    + c1662 * T::constant(0.70209626253249)
+                    + c1796 * T::constant(7.435806903209967)
+                    + c1869 * T::constant(0.8768049902825372);
+                let c1925: T = c19 + c41 + c7 * T::constant(0.22) + c285
+                    + T::constant(0.020000000000000004) * c368 + c430 * T::constant(1.96)
+                    + c555 * T::constant(0.058200000000000016)
+                    + c628 * T::constant(2.8822)
+                    + c761 * T::constant(0.11293400000000002)
+                    + c834 * T::constant(3.7686580000000003)
+                    + c969 * T::constant(0.18266046000000005)
+                    + c1042 * T::constant(4.6212997)
+                    + c1175 * T::constant(0.2659534310000001)
+                    + c1248 * T::constant(5.4419275258)
+                    + c1382 * T::constant(0.36149430996600007)
+                    + c1455 * T::constant(6.232229027698)
+                    + c1589 * T::constant(0.4680641750216601)
+                    + c1662 * T::constant(6.993784695889059)
+                    + c1796 * T::constant(0.5845366601883583)
+                    + c1869 * T::constant(7.728075233304146);
+                qp.g[0] = c1872;
+                qp.g[1] = c1877;
+                qp.g[2] = c1883;
+                qp.g[3] = c1889;
+                qp.g[4] = c1895;
+                qp.g[5] = c1901;
+                qp.g[6] = c1908;
+                qp.g[7] = c1925;
+            }
+        }
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 6usize>,
+            reference: &RateLimitedReference<T>,
+            params: &RateLimitedParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 2usize] = [T::constant(0.0), T::constant(0.0)];
+            let hi: [T; 2usize] = [T::constant(2.0), T::constant(2.0)];
+            for j in 0..4usize {
                 for i in 0..2usize {
-                    lambda[i] += dy[o] * c[o][i];
+                    qp.lb[j * 2usize + i] = lo[i];
+                    qp.ub[j * 2usize + i] = hi[i];
                 }
             }
-            let b: [[T; 2usize]; 2usize] = [
-                [T::constant(0.1), T::constant(0.0)],
-                [T::constant(0.0), T::constant(0.1)],
-            ];
-            let m = k.min(3usize);
-            for i in 0..2usize {
-                for r in 0..2usize {
-                    grad[m * 2usize + i] += b[r][i] * lambda[r];
-                }
-            }
-            let a: [[T; 2usize]; 2usize] = [
-                [T::constant(0.95), T::constant(0.020000000000000004)],
-                [T::constant(0.03), T::constant(0.96)],
-            ];
-            lambda = ::core::array::from_fn(|i| {
-                let mut s = <T as ::mpc_runtime::Real>::ZERO;
-                for r in 0..2usize {
-                    s += a[r][i] * lambda[r];
-                }
-                s
-            });
-        }
-        for j in 0..4usize {
-            let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            grad[j * 2usize + 0usize]
-                += T::constant(0.02) * (moves[j][0usize] - uref[0usize])
-                    + T::constant(0.2) * (moves[j][0usize] - previous);
-            if j > 0 {
-                grad[(j - 1) * 2usize + 0usize]
-                    -= T::constant(0.2) * (moves[j][0usize] - previous);
-            }
-        }
-        for j in 0..4usize {
-            let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            grad[j * 2usize + 1usize]
-                += T::constant(0.02) * (moves[j][1usize] - uref[1usize])
-                    + T::constant(0.2) * (moves[j][1usize] - previous);
-            if j > 0 {
-                grad[(j - 1) * 2usize + 1usize]
-                    -= T::constant(0.2) * (moves[j][1usize] - previous);
-            }
-        }
-        for j in 0..4usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.01) * e * e + T::constant(0.1) * d * d;
-        }
-        for j in 0..4usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost += T::constant(0.01) * e * e + T::constant(0.1) * d * d;
-        }
-        if !finite(&grad) {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        Ok((
-            cost,
-            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i])),
-        ))
-    }
-    #[inline(always)]
-    fn predict(
-        moves: &[[T; 2usize]; 4usize],
-        state: &RateLimitedState<T>,
-        reference: &RateLimitedReference<T>,
-        params: &RateLimitedParams<T>,
-    ) -> (T, [[T; 2usize]; 12usize]) {
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut x = state.to_array();
-        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 12usize];
-        for k in 0..12usize {
-            x = RateLimited::step(&x, &moves[k.min(3usize)], &p);
-            states[k] = x;
-            let obs = RateLimited::observed(&x, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(5.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(5.0) * e * e;
-        }
-        for j in 0..4usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.01) * e * e + T::constant(0.1) * d * d;
-        }
-        for j in 0..4usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost += T::constant(0.01) * e * e + T::constant(0.1) * d * d;
-        }
-        (cost, states)
-    }
-    fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, 8usize>> {
-        Some(&self.factor)
-    }
-    fn states(&self) -> [[T; 2usize]; 12usize] {
-        ::core::array::from_fn(|k| self.xbar[k + 1])
-    }
-}
-impl RateLimited {
-    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-    pub fn new() -> Self {
-        Self::default()
-    }
-    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing), counted in the macro (a penalty over an array for
-    /// one entry).
-    pub const GENERATED_OPERATIONS: usize = 650usize;
-    /// Arithmetic operations of one adjoint gradient with the objective (the
-    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
-    pub const GRADIENT_OPERATIONS: usize = 544usize;
-    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
-    pub const OBJECTIVE_OPERATIONS: usize = 264usize;
-    /// Whether the condensing code is unrolled over the stages (else a loop).
-    pub const UNROLLED: bool = true;
-    /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`: the moves' block.
-    #[allow(clippy::all)]
-    const FACTOR: [[f64; 8usize]; 8usize] = [
-        [0.9197236031098237f64, 0f64, 0f64, 0f64, 0f64, 0f64, 0f64, 0f64],
-        [
-            -0.13912885547796525f64,
-            0.9078200048726202f64,
-            0f64,
-            0f64,
-            0f64,
-            0f64,
-            0f64,
-            0f64,
-        ],
-        [
-            -0.41876796831619834f64,
-            -0.07835856072308069f64,
-            1.036063038459062f64,
-            0f64,
-            0f64,
-            0f64,
-            0f64,
-            0f64,
-        ],
-        [
-            -0.06300313782986315f64,
-            -0.43805153581452905f64,
-            -0.05206373553551552f64,
-            1.029360664766762f64,
-            0f64,
-            0f64,
-            0f64,
-            0f64,
-        ],
-        [
-            -0.5106219660236063f64,
-            -0.02686775884836226f64,
-            -0.23424793889882348f64,
-            -0.024086837124591018f64,
-            1.16886733095624f64,
-            0f64,
-            0f64,
-            0f64,
-        ],
-        [
-            -0.02956284545211637f64,
-            -0.5194205140220525f64,
-            -0.02776997051909156f64,
-            -0.24136145633844627f64,
-            -0.013551399916242364f64,
-            1.167590441403457f64,
-            0f64,
-            0f64,
-        ],
-        [
-            -0.2857362442693823f64,
-            -0.005809602816743644f64,
-            -0.4684510671928124f64,
-            -0.0057860783651056315f64,
-            -0.40921894666817055f64,
-            -0.002650486796768712f64,
-            0.30257232919243265f64,
-            0f64,
-        ],
-        [
-            -0.01779050919903719f64,
-            -0.28967544429984937f64,
-            -0.024784875753076627f64,
-            -0.4728936430182695f64,
-            -0.02086761042554055f64,
-            -0.4117400500258073f64,
-            -0.0018963994833154647f64,
-            0.30311061535012873f64,
-        ],
-    ];
-    /// The slacks' diagonal of `L^-1`: per soft side, its stages and their value.
-    const SLACK_FACTOR: &[(usize, f64)] = &[];
-}
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for RateLimited<T> {
-    fn default() -> Self {
-        Self {
-            solver: ::mpc_runtime::__private::Solver::new(RateLimitedKernels::default()),
-        }
-    }
-}
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
-    /// Forgets the previous solution: the next solve starts cold, from zero moves.
-    pub fn reset(&mut self) {
-        self.solver.reset();
-    }
-    /// The moves of the last successful solve.
-    pub fn moves(&self) -> [RateLimitedInput<T>; 4usize] {
-        self.solver.moves().map(RateLimitedInput::from_array)
-    }
-    ///The moves the next solve would start from (a linear model's solve does not use them): the last answer's, or what [`Self::set_moves`] set.
-    pub fn start_moves(&self) -> [RateLimitedInput<T>; 4usize] {
-        self.solver.start_moves().map(RateLimitedInput::from_array)
-    }
-    ///Sets the moves the next solve starts from (a linear model's solve does not use them).
-    pub fn set_moves(&mut self, moves: &[RateLimitedInput<T>; 4usize]) {
-        self.solver.set_start(moves.map(|m| m.to_array()));
-    }
-    /// The QP of the last linearisation (the tests compare it with the witness's); after
-    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
-    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 8usize, 6usize> {
-        self.solver.qp()
-    }
-    /// The QP a solve would build at `moves`: the model linearised and condensed along
-    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
-    /// at the iterate before its answer when it stopped on the gradient alone).
-    /// Changes the linearisation, not the moves or the warm start.
-    pub fn qp_at(
-        &mut self,
-        state: &RateLimitedState<T>,
-        moves: &[[T; 2usize]; 4usize],
-        reference: &RateLimitedReference<T>,
-        params: &RateLimitedParams<T>,
-    ) -> Result<
-        &::mpc_runtime::qp::QpProblem<T, 8usize, 6usize>,
-        ::mpc_runtime::mpc::SolveError,
-    > {
-        self.solver.qp_at(moves, state, reference, params)
-    }
-    /// The objective of `moves` from `state`: the cost of the declared problem with
-    /// the model simulated, the soft bounds' slacks at their smallest (the
-    /// violations), and the penalties summed over their arrays' entries.
-    pub fn objective(
-        state: &RateLimitedState<T>,
-        moves: &[[T; 2usize]; 4usize],
-        reference: &RateLimitedReference<T>,
-        params: &RateLimitedParams<T>,
-    ) -> T {
-        <RateLimitedKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            2usize,
-            4usize,
-            8usize,
-            6usize,
-        >>::predict(moves, state, reference, params)
-            .0
-    }
-    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
-    /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack), by the adjoint: one pass simulating `moves` with
-    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
-    /// gradient back. Overwrites the controller's linearisation (not its moves).
-    pub fn objective_gradient(
-        &mut self,
-        state: &RateLimitedState<T>,
-        moves: &[[T; 2usize]; 4usize],
-        reference: &RateLimitedReference<T>,
-        params: &RateLimitedParams<T>,
-    ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
-        <RateLimitedKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            2usize,
-            4usize,
-            8usize,
-            6usize,
-        >>::check(state, reference, params)?;
-        let (_, grad) = <RateLimitedKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            2usize,
-            4usize,
-            8usize,
-            6usize,
-        >>::value_and_gradient(
-            &mut self.solver.kernels,
-            moves,
-            state,
-            reference,
-            params,
-        )?;
-        let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 8usize];
-        flat.copy_from_slice(grad.as_flattened());
-        Ok(flat)
-    }
-    ///Solves one step: solves the QP of the linear model exactly. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    pub fn solve(
-        &mut self,
-        state: &RateLimitedState<T>,
-        reference: &RateLimitedReference<T>,
-        params: &RateLimitedParams<T>,
-    ) -> Result<RateLimitedStep<T>, ::mpc_runtime::mpc::SolveError> {
-        self.solver
-            .solve_once(::mpc_runtime::mpc::WarmStart::Shift, state, reference, params)
-            .map(::mpc_runtime::__private::step)
-    }
-}
-#[allow(clippy::identity_op)]
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ::mpc_runtime::mpc::Controller<T>
-for RateLimited<T> {
-    fn solve_flat(
-        &mut self,
-        a: &::mpc_runtime::mpc::Arguments<'_, T>,
-        decision: &mut [T],
-    ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
-        let lengths = [
-            (a.state.len(), 2usize),
-            (a.track.len(), 24usize),
-            (a.input_reference.len(), 2usize),
-            (a.previous_input.len(), 2usize),
-            (a.params.len(), 1usize),
-            (decision.len(), 8usize),
-        ];
-        if lengths.iter().any(|(got, want)| got != want) {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        let reference = RateLimitedReference {
-            track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
-                a.track[k * 2usize + c]
-            })),
-            input: RateLimitedInput::from_array(
-                ::core::array::from_fn(|i| a.input_reference[i]),
-            ),
-            previous_input: RateLimitedInput::from_array(
-                ::core::array::from_fn(|i| a.previous_input[i]),
-            ),
-        };
-        let state = RateLimitedState::from_array(::core::array::from_fn(|i| a.state[i]));
-        let params = RateLimitedParams::from_scalars(
-            ::core::array::from_fn(|i| a.params[i]),
-        );
-        if !a.arrays.is_empty() {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        let step = self.solve(&state, &reference, &params)?;
-        for (j, m) in step.moves.iter().enumerate() {
-            for (i, v) in m.to_array().iter().enumerate() {
-                decision[j * 2usize + i] = *v;
-            }
-        }
-        for (s, v) in step.slacks.iter().enumerate() {
-            decision[8usize + s] = *v;
-        }
-        Ok(::mpc_runtime::mpc::Outcome {
-            status: step.status,
-            iterations: step.iterations,
-            qp_iterations: step.qp_iterations,
-            kkt_residual: step.kkt_residual,
-            objective: step.objective,
-            step_length: step.step_length,
-        })
-    }
-    fn set_moves_flat(
-        &mut self,
-        moves: &[T],
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
-        if moves.len() != 8usize {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        self.solver
-            .set_start(
-                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
-                    moves[j * 2usize + i]
-                })),
+            qp.lb[0usize] = ::mpc_runtime::Real::max(
+                qp.lb[0usize],
+                uprev[0usize] + -p[0usize],
             );
-        Ok(())
+            for j in 1..4usize {
+                qp.lba[0usize + (j - 1) * 2usize + 0usize] = -p[0usize];
+            }
+            qp.ub[0usize] = ::mpc_runtime::Real::min(
+                qp.ub[0usize],
+                uprev[0usize] + p[0usize],
+            );
+            for j in 1..4usize {
+                qp.uba[0usize + (j - 1) * 2usize + 0usize] = p[0usize];
+            }
+            qp.lb[1usize] = ::mpc_runtime::Real::max(
+                qp.lb[1usize],
+                uprev[1usize] + -p[0usize],
+            );
+            for j in 1..4usize {
+                qp.lba[0usize + (j - 1) * 2usize + 1usize] = -p[0usize];
+            }
+            qp.ub[1usize] = ::mpc_runtime::Real::min(
+                qp.ub[1usize],
+                uprev[1usize] + p[0usize],
+            );
+            for j in 1..4usize {
+                qp.uba[0usize + (j - 1) * 2usize + 1usize] = p[0usize];
+            }
+        }
+        fn increment_limits(params: &RateLimitedParams<T>) -> [(T, T); 2usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 2usize], [T; 2usize]) = (
+                [-p[0usize], -p[0usize]],
+                [p[0usize], p[0usize]],
+            );
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
+        }
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 2usize]; 4usize],
+            state: &RateLimitedState<T>,
+            reference: &RateLimitedReference<T>,
+            params: &RateLimitedParams<T>,
+        ) -> Result<(T, [[T; 2usize]; 4usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..12usize {
+                let (next, jac) = RateLimited::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(3usize)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = RateLimited::observe(&next, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(5.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(5.0) * e * e;
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 8usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+            for k in (0..12usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+                dy[0usize]
+                    += T::constant(10.0) * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += T::constant(10.0) * (obs[1usize] - reference.track[k][1usize]);
+                let c: [[T; 2usize]; 2usize] = [
+                    [T::constant(1.0), T::constant(0.0)],
+                    [T::constant(0.0), T::constant(1.0)],
+                ];
+                for o in 0..2usize {
+                    for i in 0..2usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                let b: [[T; 2usize]; 2usize] = [
+                    [T::constant(0.1), T::constant(0.0)],
+                    [T::constant(0.0), T::constant(0.1)],
+                ];
+                let m = k.min(3usize);
+                for i in 0..2usize {
+                    for r in 0..2usize {
+                        grad[m * 2usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 2usize]; 2usize] = [
+                    [T::constant(0.95), T::constant(0.020000000000000004)],
+                    [T::constant(0.03), T::constant(0.96)],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..2usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..4usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 2usize + 0usize]
+                    += T::constant(0.02) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.2) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.2) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..4usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 2usize + 1usize]
+                    += T::constant(0.02) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.2) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.2) * (moves[j][1usize] - previous);
+                }
+            }
+            for j in 0..4usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.1) * d * d;
+            }
+            for j in 0..4usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.1) * d * d;
+            }
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok((
+                cost,
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    grad[j * 2usize + i]
+                })),
+            ))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 2usize]; 4usize],
+            state: &RateLimitedState<T>,
+            reference: &RateLimitedReference<T>,
+            params: &RateLimitedParams<T>,
+        ) -> (T, [[T; 2usize]; 12usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 12usize];
+            for k in 0..12usize {
+                x = RateLimited::step(&x, &moves[k.min(3usize)], &p);
+                states[k] = x;
+                let obs = RateLimited::observed(&x, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(5.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(5.0) * e * e;
+            }
+            for j in 0..4usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.1) * d * d;
+            }
+            for j in 0..4usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.1) * d * d;
+            }
+            (cost, states)
+        }
+        fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, 8usize>> {
+            Some(&self.factor)
+        }
+        fn states(&self) -> [[T; 2usize]; 12usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
     }
-    fn reset(&mut self) {
-        RateLimited::reset(self)
+    impl RateLimited {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 650usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 544usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 264usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = true;
+        /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`: the moves' block.
+        const FACTOR: [[f64; 8usize]; 8usize] = [
+            [0.9197236031098237f64, 0f64, 0f64, 0f64, 0f64, 0f64, 0f64, 0f64],
+            [
+                -0.13912885547796525f64,
+                0.9078200048726202f64,
+                0f64,
+                0f64,
+                0f64,
+                0f64,
+                0f64,
+                0f64,
+            ],
+            [
+                -0.41876796831619834f64,
+                -0.07835856072308069f64,
+                1.036063038459062f64,
+                0f64,
+                0f64,
+                0f64,
+                0f64,
+                0f64,
+            ],
+            [
+                -0.06300313782986315f64,
+                -0.43805153581452905f64,
+                -0.05206373553551552f64,
+                1.029360664766762f64,
+                0f64,
+                0f64,
+                0f64,
+                0f64,
+            ],
+            [
+                -0.5106219660236063f64,
+                -0.02686775884836226f64,
+                -0.23424793889882348f64,
+                -0.024086837124591018f64,
+                1.16886733095624f64,
+                0f64,
+                0f64,
+                0f64,
+            ],
+            [
+                -0.02956284545211637f64,
+                -0.5194205140220525f64,
+                -0.02776997051909156f64,
+                -0.24136145633844627f64,
+                -0.013551399916242364f64,
+                1.167590441403457f64,
+                0f64,
+                0f64,
+            ],
+            [
+                -0.2857362442693823f64,
+                -0.005809602816743644f64,
+                -0.4684510671928124f64,
+                -0.0057860783651056315f64,
+                -0.40921894666817055f64,
+                -0.002650486796768712f64,
+                0.30257232919243265f64,
+                0f64,
+            ],
+            [
+                -0.01779050919903719f64,
+                -0.28967544429984937f64,
+                -0.024784875753076627f64,
+                -0.4728936430182695f64,
+                -0.02086761042554055f64,
+                -0.4117400500258073f64,
+                -0.0018963994833154647f64,
+                0.30311061535012873f64,
+            ],
+        ];
+        /// The slacks' diagonal of `L^-1`: per soft side, its stages and their value.
+        const SLACK_FACTOR: &[(usize, f64)] = &[];
     }
-}
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for RateLimited<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private::Solver::new(
+                    RateLimitedKernels::default(),
+                ),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [RateLimitedInput<T>; 4usize] {
+            self.solver.moves().map(RateLimitedInput::from_array)
+        }
+        ///The moves the next solve would start from (a linear model's solve does not use them): the last answer's, or what [`Self::set_moves`] set.
+        pub fn start_moves(&self) -> [RateLimitedInput<T>; 4usize] {
+            self.solver.start_moves().map(RateLimitedInput::from_array)
+        }
+        ///Sets the moves the next solve starts from (a linear model's solve does not use them).
+        pub fn set_moves(&mut self, moves: &[RateLimitedInput<T>; 4usize]) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 8usize, 6usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &RateLimitedState<T>,
+            moves: &[[T; 2usize]; 4usize],
+            reference: &RateLimitedReference<T>,
+            params: &RateLimitedParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 8usize, 6usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &RateLimitedState<T>,
+            moves: &[[T; 2usize]; 4usize],
+            reference: &RateLimitedReference<T>,
+            params: &RateLimitedParams<T>,
+        ) -> T {
+            <RateLimitedKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                4usize,
+                8usize,
+                6usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &RateLimitedState<T>,
+            moves: &[[T; 2usize]; 4usize],
+            reference: &RateLimitedReference<T>,
+            params: &RateLimitedParams<T>,
+        ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
+            <RateLimitedKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                4usize,
+                8usize,
+                6usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <RateLimitedKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                4usize,
+                8usize,
+                6usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 8usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        ///Solves one step: solves the QP of the linear model exactly. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &RateLimitedState<T>,
+            reference: &RateLimitedReference<T>,
+            params: &RateLimitedParams<T>,
+        ) -> Result<RateLimitedStep<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_once(
+                    ::mpc_runtime::mpc::WarmStart::Shift,
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for RateLimited<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 2usize),
+                (a.track.len(), 24usize),
+                (a.input_reference.len(), 2usize),
+                (a.previous_input.len(), 2usize),
+                (a.params.len(), 1usize),
+                (decision.len(), 8usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = RateLimitedReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 2usize + c]
+                })),
+                input: RateLimitedInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: RateLimitedInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = RateLimitedState::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
+            );
+            let params = RateLimitedParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 2usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[8usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 8usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 2usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn reset(&mut self) {
+            RateLimited::reset(self)
+        }
+    }
+};

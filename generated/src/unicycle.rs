@@ -21,97 +21,26 @@ pub struct Unicycle<T = f64> {
 ///The states of [`Unicycle`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct UnicycleState<S = f64> {
-    #[allow(missing_docs)]
+    ///State `x`.
     pub x: S,
-    #[allow(missing_docs)]
+    ///State `y`.
     pub y: S,
-    #[allow(missing_docs)]
+    ///State `theta`.
     pub theta: S,
-}
-impl<S: Copy> UnicycleState<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 3usize] {
-        [self.x, self.y, self.theta]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 3usize]) -> Self {
-        Self {
-            x: values[0usize],
-            y: values[1usize],
-            theta: values[2usize],
-        }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize> for UnicycleState<S> {
-    fn to_array(&self) -> [S; 3usize] {
-        UnicycleState::to_array(self)
-    }
-    fn from_array(values: [S; 3usize]) -> Self {
-        UnicycleState::from_array(values)
-    }
 }
 ///The inputs of [`Unicycle`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct UnicycleInput<S = f64> {
-    #[allow(missing_docs)]
+    ///Input `v`.
     pub v: S,
-    #[allow(missing_docs)]
+    ///Input `w`.
     pub w: S,
-}
-impl<S: Copy> UnicycleInput<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 2usize] {
-        [self.v, self.w]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 2usize]) -> Self {
-        Self {
-            v: values[0usize],
-            w: values[1usize],
-        }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for UnicycleInput<S> {
-    fn to_array(&self) -> [S; 2usize] {
-        UnicycleInput::to_array(self)
-    }
-    fn from_array(values: [S; 2usize]) -> Self {
-        UnicycleInput::from_array(values)
-    }
 }
 ///The run-time parameters of [`Unicycle`], given at each solve.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct UnicycleParams<S = f64> {
     #[doc(hidden)]
     pub _scalar: ::core::marker::PhantomData<S>,
-}
-impl<S: Copy + Default> Default for UnicycleParams<S> {
-    fn default() -> Self {
-        Self {
-            _scalar: ::core::marker::PhantomData,
-        }
-    }
-}
-impl<S: Copy> UnicycleParams<S> {
-    /// The scalar parameters in declaration order.
-    pub fn scalars(&self) -> [S; 0usize] {
-        []
-    }
-}
-impl<S: Copy + Default> UnicycleParams<S> {
-    /// Parameters with these scalars (in declaration order) and empty arrays.
-    #[allow(unused_variables)]
-    pub fn from_scalars(values: [S; 0usize]) -> Self {
-        Self { ..Default::default() }
-    }
-}
-impl<S: ::mpc_runtime::Real> UnicycleParams<S> {
-    /// Whether every scalar and every entry in use is finite.
-    pub fn is_finite(&self) -> bool {
-        self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
-    }
 }
 ///What [`Unicycle`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..15`), over the columns `[px, py, theta]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -123,24 +52,6 @@ pub struct UnicycleReference<S = f64> {
     /// The input applied before this step: the increments' starting point.
     pub previous_input: UnicycleInput<S>,
 }
-impl<S: Copy + Default> Default for UnicycleReference<S> {
-    fn default() -> Self {
-        Self {
-            track: [[S::default(); 3usize]; 15usize],
-            input: Default::default(),
-            previous_input: Default::default(),
-        }
-    }
-}
-impl<S: Copy + Default> UnicycleReference<S> {
-    /// The same reference row at every stage.
-    pub fn constant(row: [S; 3usize]) -> Self {
-        Self {
-            track: [row; 15usize],
-            ..Default::default()
-        }
-    }
-}
 ///The answer of [`Unicycle::solve`].
 pub type UnicycleStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
@@ -149,269 +60,6 @@ pub type UnicycleStep<T = f64> = ::mpc_runtime::mpc::Step<
     3usize,
     0usize,
 >;
-impl Unicycle {
-    /// Number of states.
-    pub const STATES: usize = 3usize;
-    /// Number of inputs.
-    pub const INPUTS: usize = 2usize;
-    /// Number of scalar run-time parameters.
-    pub const PARAMS: usize = 0usize;
-    /// Prediction horizon `Np`.
-    pub const HORIZON: usize = 15usize;
-    /// Control moves `Nc` (the last one held to `Np`).
-    pub const MOVES: usize = 3usize;
-    /// Columns of the reference window.
-    pub const REFERENCE: usize = 3usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 2usize;
-    /// Slack variables (one per soft bound, side and stage).
-    pub const SLACKS: usize = 0usize;
-    /// Variables of the condensed QP: the moves, then the slacks.
-    pub const QP_VARIABLES: usize = 6usize;
-    /// General rows of the condensed QP: the soft rows, then the increment rows.
-    pub const QP_ROWS: usize = 0usize;
-    ///The declared continuous dynamics: `x' = f(x, u, p)`.
-    #[allow(unused_variables, clippy::all)]
-    pub fn dynamics<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        u: &[S; 2usize],
-        p: &[S; 0usize],
-    ) -> [S; 3usize] {
-        let t2: S = x[2];
-        let t3: S = u[0];
-        let t4: S = u[1];
-        let t6: S = t3 * ::mpc_runtime::Scalar::cos(t2);
-        let t8: S = t3 * ::mpc_runtime::Scalar::sin(t2);
-        [t6, t8, t4]
-    }
-    /// The discrete model over one sample: the declared dynamics, discretised.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn step<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        u: &[S; 2usize],
-        p: &[S; 0usize],
-    ) -> [S; 3usize] {
-        let t2: S = x[2];
-        let t3: S = u[0];
-        let t4: S = u[1];
-        let t14: S = t4 * S::constant(0.025);
-        let t15: S = t2 + t14;
-        let t17: S = t3 * ::mpc_runtime::Scalar::cos(t15);
-        let t19: S = t3 * ::mpc_runtime::Scalar::sin(t15);
-        let t29: S = t4 * S::constant(0.05);
-        let t30: S = t2 + t29;
-        let t53: S = S::constant(0.008333333333333333)
-            * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
-        let t54: S = t2 + t53;
-        let t63: S = t14 + t54;
-        let t65: S = t3 * ::mpc_runtime::Scalar::cos(t63);
-        let t67: S = t3 * ::mpc_runtime::Scalar::sin(t63);
-        let t76: S = t29 + t54;
-        let t86: S = x[0]
-            + (t3 * ::mpc_runtime::Scalar::cos(t30)
-                + (t3 * ::mpc_runtime::Scalar::cos(t2) + (t17 + t17) * S::constant(2.0)))
-                * S::constant(0.008333333333333333)
-            + S::constant(0.008333333333333333)
-                * (t3 * ::mpc_runtime::Scalar::cos(t76)
-                    + (t3 * ::mpc_runtime::Scalar::cos(t54)
-                        + S::constant(2.0) * (t65 + t65)));
-        let t92: S = x[1]
-            + S::constant(0.008333333333333333)
-                * (t3 * ::mpc_runtime::Scalar::sin(t30)
-                    + (t3 * ::mpc_runtime::Scalar::sin(t2)
-                        + S::constant(2.0) * (t19 + t19)))
-            + S::constant(0.008333333333333333)
-                * (t3 * ::mpc_runtime::Scalar::sin(t76)
-                    + (t3 * ::mpc_runtime::Scalar::sin(t54)
-                        + S::constant(2.0) * (t67 + t67)));
-        let t93: S = t53 + t54;
-        [t86, t92, t93]
-    }
-    /// The declared outputs.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn outputs<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        p: &[S; 0usize],
-    ) -> [S; 2usize] {
-        let t2: S = x[2];
-        let t96: S = x[0] + ::mpc_runtime::Scalar::cos(t2) * S::constant(0.2);
-        let t98: S = x[1] + ::mpc_runtime::Scalar::sin(t2) * S::constant(0.2);
-        [t96, t98]
-    }
-    ///The step and its Jacobian's 6 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn linearize<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        u: &[S; 2usize],
-        p: &[S; 0usize],
-    ) -> ([S; 3usize], [S; 6usize]) {
-        let t2: S = x[2];
-        let t3: S = u[0];
-        let t4: S = u[1];
-        let t5: S = ::mpc_runtime::Scalar::cos(t2);
-        let t7: S = ::mpc_runtime::Scalar::sin(t2);
-        let t14: S = t4 * S::constant(0.025);
-        let t15: S = t2 + t14;
-        let t16: S = ::mpc_runtime::Scalar::cos(t15);
-        let t17: S = t3 * t16;
-        let t18: S = ::mpc_runtime::Scalar::sin(t15);
-        let t19: S = t3 * t18;
-        let t29: S = t4 * S::constant(0.05);
-        let t30: S = t2 + t29;
-        let t31: S = ::mpc_runtime::Scalar::cos(t30);
-        let t33: S = ::mpc_runtime::Scalar::sin(t30);
-        let t41: S = (t3 * t31 + (t3 * t5 + (t17 + t17) * S::constant(2.0)))
-            * S::constant(0.008333333333333333);
-        let t53: S = S::constant(0.008333333333333333)
-            * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
-        let t54: S = t2 + t53;
-        let t55: S = ::mpc_runtime::Scalar::cos(t54);
-        let t57: S = ::mpc_runtime::Scalar::sin(t54);
-        let t63: S = t14 + t54;
-        let t64: S = ::mpc_runtime::Scalar::cos(t63);
-        let t65: S = t3 * t64;
-        let t66: S = ::mpc_runtime::Scalar::sin(t63);
-        let t67: S = t3 * t66;
-        let t76: S = t29 + t54;
-        let t77: S = ::mpc_runtime::Scalar::cos(t76);
-        let t79: S = ::mpc_runtime::Scalar::sin(t76);
-        let t85: S = S::constant(0.008333333333333333)
-            * (t3 * t77 + (t3 * t55 + S::constant(2.0) * (t65 + t65)));
-        let t86: S = x[0] + t41 + t85;
-        let t92: S = x[1]
-            + S::constant(0.008333333333333333)
-                * (t3 * t33 + (t3 * t7 + S::constant(2.0) * (t19 + t19)))
-            + S::constant(0.008333333333333333)
-                * (t3 * t79 + (t3 * t57 + S::constant(2.0) * (t67 + t67)));
-        let t93: S = t53 + t54;
-        let t104: S = -t18;
-        let t105: S = t3 * t104;
-        let t108: S = -t33;
-        let t115: S = -t57;
-        let t120: S = -t66;
-        let t121: S = t3 * t120;
-        let t128: S = -t79;
-        let t135: S = S::constant(0.008333333333333333)
-            * (t3 * t108 + (t3 * -t7 + S::constant(2.0) * (t105 + t105)))
-            + S::constant(0.008333333333333333)
-                * (t3 * t128 + (t3 * t115 + S::constant(2.0) * (t121 + t121)));
-        let t136: S = t41 + t85;
-        let t170: S = S::constant(0.008333333333333333)
-            * (t31 + (t5 + S::constant(2.0) * (t16 + t16)))
-            + S::constant(0.008333333333333333)
-                * (t77 + (t55 + S::constant(2.0) * (t64 + t64)));
-        let t176: S = S::constant(0.008333333333333333)
-            * (t33 + (t7 + S::constant(2.0) * (t18 + t18)))
-            + S::constant(0.008333333333333333)
-                * (t79 + (t57 + S::constant(2.0) * (t66 + t66)));
-        let t178: S = t3 * (S::constant(0.025) * t104);
-        let t179: S = t3 * (S::constant(0.025) * t16);
-        let t209: S = t3 * (t120 * S::constant(0.07500000000000001));
-        let t211: S = t3 * (t64 * S::constant(0.07500000000000001));
-        let t230: S = S::constant(0.008333333333333333)
-            * (t3 * (S::constant(0.05) * t108) + S::constant(2.0) * (t178 + t178))
-            + S::constant(0.008333333333333333)
-                * (t3 * (t128 * S::constant(0.1))
-                    + (t3 * (S::constant(0.05) * t115)
-                        + S::constant(2.0) * (t209 + t209)));
-        let t236: S = S::constant(0.008333333333333333)
-            * (t3 * (S::constant(0.05) * t31) + S::constant(2.0) * (t179 + t179))
-            + S::constant(0.008333333333333333)
-                * (t3 * (t77 * S::constant(0.1))
-                    + (t3 * (S::constant(0.05) * t55)
-                        + S::constant(2.0) * (t211 + t211)));
-        ([t86, t92, t93], [t135, t136, t170, t230, t176, t236])
-    }
-    ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn observe<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        p: &[S; 0usize],
-    ) -> ([S; 3usize], [S; 2usize]) {
-        let t2: S = x[2];
-        let t7: S = ::mpc_runtime::Scalar::sin(t2);
-        let t95: S = ::mpc_runtime::Scalar::cos(t2) * S::constant(0.2);
-        let t96: S = x[0] + t95;
-        let t98: S = x[1] + t7 * S::constant(0.2);
-        let t237: S = S::constant(0.2) * -t7;
-        ([t96, t98, t2], [t237, t95])
-    }
-    /// The observed quantities alone (what the objective needs).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn observed<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        p: &[S; 0usize],
-    ) -> [S; 3usize] {
-        let t2: S = x[2];
-        let t96: S = x[0] + ::mpc_runtime::Scalar::cos(t2) * S::constant(0.2);
-        let t98: S = x[1] + ::mpc_runtime::Scalar::sin(t2) * S::constant(0.2);
-        [t96, t98, t2]
-    }
-}
-impl<T> ::mpc_runtime::mpc::Model for Unicycle<T> {
-    const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
-        name: "Unicycle",
-        states: &["x", "y", "theta"],
-        inputs: &["v", "w"],
-        params: &[],
-        outputs: &["px", "py"],
-        prediction: 15usize,
-        control: 3usize,
-        reference: &[
-            ::mpc_runtime::mpc::Quantity::Output(0usize),
-            ::mpc_runtime::mpc::Quantity::Output(1usize),
-            ::mpc_runtime::mpc::Quantity::State(2usize),
-        ],
-        track: &[
-            (::mpc_runtime::mpc::Quantity::Output(0usize), 10f64),
-            (::mpc_runtime::mpc::Quantity::Output(1usize), 10f64),
-            (::mpc_runtime::mpc::Quantity::State(2usize), 0.5f64),
-        ],
-        terminal: &[],
-        input_weight: &[0.1f64, 0.1f64],
-        input_rate_weight: &[0.05f64, 0.05f64],
-        bounds: &[
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
-                lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
-                upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
-                soft: None,
-            },
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
-                lower: ::mpc_runtime::mpc::Limit::Constant(-1.5f64),
-                upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
-                soft: None,
-            },
-        ],
-        penalties: &[],
-        arrays: &[],
-        mode: ::mpc_runtime::mpc::Mode::Ltv,
-        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
-    };
-    fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
-        let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
-        let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
-        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-        next.copy_from_slice(&Unicycle::step(&x, &u, &p));
-    }
-    fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
-        let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-        y.copy_from_slice(&Unicycle::outputs(&x, &p));
-    }
-    #[allow(unused_variables)]
-    fn penalty<S: ::mpc_runtime::Scalar>(j: usize, x: &[S], p: &[S], entry: &[S]) -> S {
-        let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-        panic!("{} has no penalty {j}", "Unicycle")
-    }
-}
 ///The kernels of [`Unicycle`]'s problem and their workspace.
 #[derive(Clone, Debug)]
 struct UnicycleKernels<T> {
@@ -420,1379 +68,1759 @@ struct UnicycleKernels<T> {
     obs: [[T; 3usize]; 15usize],
     obs_jac: [[T; 2usize]; 15usize],
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for UnicycleKernels<T> {
-    fn default() -> Self {
-        Self {
-            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
-            jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
-            obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-        }
-    }
-}
 #[allow(clippy::all, unused_variables, unused_mut)]
-impl<
-    T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-> ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 6usize, 0usize>
-for UnicycleKernels<T> {
-    type State = UnicycleState<T>;
-    type Reference = UnicycleReference<T>;
-    type Params = UnicycleParams<T>;
-    type States = [[T; 3usize]; 15usize];
-    const LINEARIZATION_OPERATIONS: usize = Unicycle::GENERATED_OPERATIONS;
-    const GRADIENT_OPERATIONS: usize = Unicycle::GRADIENT_OPERATIONS;
-    const OBJECTIVE_OPERATIONS: usize = Unicycle::OBJECTIVE_OPERATIONS;
-    fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>) {}
-    fn check(
-        state: &UnicycleState<T>,
-        reference: &UnicycleReference<T>,
-        params: &UnicycleParams<T>,
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
-        use ::mpc_runtime::mpc::{Argument, SolveError};
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
-        if !finite(&state.to_array()) {
-            return Err(SolveError::NonFinite(Argument::State));
+const _: () = {
+    impl<S: Copy> UnicycleState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 3usize] {
+            [self.x, self.y, self.theta]
         }
-        if !reference.track.iter().all(|r| finite(r))
-            || !finite(&reference.input.to_array())
-        {
-            return Err(SolveError::NonFinite(Argument::Reference));
-        }
-        if !finite(&reference.previous_input.to_array()) {
-            return Err(SolveError::NonFinite(Argument::PreviousInput));
-        }
-        if !params.is_finite() {
-            return Err(SolveError::NonFinite(Argument::Params));
-        }
-        Ok(())
-    }
-    #[inline(always)]
-    fn linearize(
-        &mut self,
-        moves: &[[T; 2usize]; 3usize],
-        state: &UnicycleState<T>,
-        reference: &UnicycleReference<T>,
-        params: &UnicycleParams<T>,
-    ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
-        };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..15usize {
-            let u = moves[k.min(2usize)];
-            let (next, jac) = Unicycle::linearize(&self.xbar[k], &u, &p);
-            finite_model = finite_model & finite(&jac);
-            self.jac[k] = jac;
-            let (obs, obs_jac) = Unicycle::observe(&next, &p);
-            finite_model = finite_model & finite(&next) & finite(&obs)
-                & finite(&obs_jac);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(10.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(10.0) * e * e;
-            let e = obs[2usize] - reference.track[k][2usize];
-            cost += T::constant(0.5) * e * e;
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            self.xbar[k + 1] = next;
-        }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
-        }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
-        }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        Ok(cost)
-    }
-    #[inline(always)]
-    fn condense(
-        &mut self,
-        qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &UnicycleReference<T>,
-    ) {
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        {
-            let c0: T = moves[0][0];
-            let c1: T = moves[0][1];
-            let c2: T = moves[1][0];
-            let c3: T = moves[1][1];
-            let c4: T = moves[2][0];
-            let c5: T = moves[2][1];
-            let c13: T = uref[0] * T::constant(-0.2);
-            let c17: T = uref[1] * T::constant(-0.2);
-            let c23: T = c2 * T::constant(-0.1);
-            let c27: T = c3 * T::constant(-0.1);
-            let c50: T = self.jac[0][2];
-            let c51: T = self.jac[0][3];
-            let c52: T = self.jac[0][4];
-            let c53: T = self.jac[0][5];
-            let c64: T = c51 + T::constant(0.1) * self.obs_jac[0][0];
-            let c70: T = c53 + T::constant(0.1) * self.obs_jac[0][1];
-            let c77: T = self.obs[0][0] - reference.track[0][0];
-            let c79: T = c50 * T::constant(20.0);
-            let c82: T = c50 * c79;
-            let c84: T = c64 * T::constant(20.0);
-            let c90: T = self.obs[0][1] - reference.track[0][1];
-            let c91: T = c52 * T::constant(20.0);
-            let c94: T = c52 * c91;
-            let c96: T = c70 * T::constant(20.0);
-            let c110: T = self.jac[1][2];
-            let c111: T = self.jac[1][3];
-            let c112: T = self.jac[1][4];
-            let c113: T = self.jac[1][5];
-            let c123: T = c51 + T::constant(0.1) * self.jac[1][0];
-            let c125: T = c53 + T::constant(0.1) * self.jac[1][1];
-            let c126: T = T::constant(0.1) * self.obs_jac[1][0];
-            let c127: T = c123 + c126;
-            let c128: T = c111 + c126;
-            let c136: T = T::constant(0.1) * self.obs_jac[1][1];
-            let c137: T = c125 + c136;
-            let c138: T = c113 + c136;
-            let c149: T = self.obs[1][0] - reference.track[1][0];
-            let c153: T = T::constant(20.0) * c127;
-            let c160: T = T::constant(20.0) * c110;
-            let c163: T = c50 * c160;
-            let c166: T = c110 * c160;
-            let c168: T = T::constant(20.0) * c128;
-            let c177: T = self.obs[1][1] - reference.track[1][1];
-            let c181: T = T::constant(20.0) * c137;
-            let c188: T = T::constant(20.0) * c112;
-            let c191: T = c52 * c188;
-            let c195: T = c112 * c188;
-            let c197: T = T::constant(20.0) * c138;
-            let c209: T = T::constant(0.1) * (self.obs[1][2] - reference.track[1][2]);
-            let c217: T = self.jac[2][2];
-            let c218: T = self.jac[2][3];
-            let c219: T = self.jac[2][4];
-            let c220: T = self.jac[2][5];
-            let c229: T = T::constant(0.1) * self.jac[2][0];
-            let c230: T = c123 + c229;
-            let c231: T = c111 + c229;
-            let c232: T = T::constant(0.1) * self.jac[2][1];
-            let c233: T = c125 + c232;
-            let c234: T = c113 + c232;
-            let c235: T = T::constant(0.1) * self.obs_jac[2][0];
-            let c236: T = c230 + c235;
-            let c237: T = c231 + c235;
-            let c238: T = c218 + c235;
-            let c249: T = T::constant(0.1) * self.obs_jac[2][1];
-            let c250: T = c233 + c249;
-            let c251: T = c234 + c249;
-            let c252: T = c220 + c249;
-            let c267: T = self.obs[2][0] - reference.track[2][0];
-            let c271: T = T::constant(20.0) * c236;
-            let c284: T = T::constant(20.0) * c237;
-            let c295: T = T::constant(20.0) * c217;
-            let c305: T = T::constant(20.0) * c238;
-            let c316: T = self.obs[2][1] - reference.track[2][1];
-            let c320: T = T::constant(20.0) * c250;
-            let c333: T = T::constant(20.0) * c251;
-            let c344: T = T::constant(20.0) * c219;
-            let c357: T = T::constant(20.0) * c252;
-            let c373: T = T::constant(0.1) * (self.obs[2][2] - reference.track[2][2]);
-            let c392: T = self.obs_jac[3][0];
-            let c393: T = self.obs_jac[3][1];
-            let c397: T = T::constant(0.1) * self.jac[3][0];
-            let c398: T = c230 + c397;
-            let c399: T = c231 + c397;
-            let c400: T = c217 + self.jac[3][2];
-            let c402: T = self.jac[3][3] + (c218 + c397);
-            let c403: T = T::constant(0.1) * self.jac[3][1];
-            let c404: T = c233 + c403;
-            let c405: T = c234 + c403;
-            let c406: T = c219 + self.jac[3][4];
-            let c408: T = self.jac[3][5] + (c220 + c403);
-            let c410: T = T::constant(0.1) * c392;
-            let c411: T = c398 + c410;
-            let c412: T = c399 + c410;
-            let c414: T = c402 + c392 * T::constant(0.2);
-            let c425: T = T::constant(0.1) * c393;
-            let c426: T = c404 + c425;
-            let c427: T = c405 + c425;
-            let c429: T = c408 + c393 * T::constant(0.2);
-            let c444: T = self.obs[3][0] - reference.track[3][0];
-            let c448: T = T::constant(20.0) * c411;
-            let c461: T = T::constant(20.0) * c412;
-            let c472: T = T::constant(20.0) * c400;
-            let c485: T = T::constant(20.0) * c414;
-            let c500: T = self.obs[3][1] - reference.track[3][1];
-            let c504: T = T::constant(20.0) * c426;
-            let c517: T = T::constant(20.0) * c427;
-            let c528: T = T::constant(20.0) * c406;
-            let c541: T = T::constant(20.0) * c429;
-            let c556: T = self.obs[3][2] - reference.track[3][2];
-            let c557: T = T::constant(0.1) * c556;
-            let c570: T = self.jac[4][0];
-            let c571: T = self.jac[4][1];
-            let c579: T = self.obs_jac[4][0];
-            let c580: T = self.obs_jac[4][1];
-            let c584: T = T::constant(0.1) * c570;
-            let c585: T = c398 + c584;
-            let c586: T = c399 + c584;
-            let c587: T = c400 + self.jac[4][2];
-            let c590: T = self.jac[4][3] + (c402 + T::constant(0.2) * c570);
-            let c591: T = T::constant(0.1) * c571;
-            let c592: T = c404 + c591;
-            let c593: T = c405 + c591;
-            let c594: T = c406 + self.jac[4][4];
-            let c597: T = self.jac[4][5] + (c408 + T::constant(0.2) * c571);
-            let c598: T = T::constant(0.1) * c579;
-            let c599: T = c585 + c598;
-            let c600: T = c586 + c598;
-            let c602: T = c590 + T::constant(0.30000000000000004) * c579;
-            let c613: T = T::constant(0.1) * c580;
-            let c614: T = c592 + c613;
-            let c615: T = c593 + c613;
-            let c617: T = c597 + T::constant(0.30000000000000004) * c580;
-            let c631: T = self.obs[4][0] - reference.track[4][0];
-            let c635: T = T::constant(20.0) * c599;
-            let c648: T = T::constant(20.0) * c600;
-            let c659: T = T::constant(20.0) * c587;
-            let c672: T = T::constant(20.0) * c602;
-            let c687: T = self.obs[4][1] - reference.track[4][1];
-            let c691: T = T::constant(20.0) * c614;
-            let c704: T = T::constant(20.0) * c615;
-            let c715: T = T::constant(20.0) * c594;
-            let c728: T = T::constant(20.0) * c617;
-            let c743: T = self.obs[4][2] - reference.track[4][2];
-            let c744: T = T::constant(0.1) * c743;
-            let c757: T = self.jac[5][0];
-            let c758: T = self.jac[5][1];
-            let c766: T = self.obs_jac[5][0];
-            let c767: T = self.obs_jac[5][1];
-            let c771: T = T::constant(0.1) * c757;
-            let c772: T = c585 + c771;
-            let c773: T = c586 + c771;
-            let c774: T = c587 + self.jac[5][2];
-            let c777: T = self.jac[5][3]
-                + (c590 + T::constant(0.30000000000000004) * c757);
-            let c778: T = T::constant(0.1) * c758;
-            let c779: T = c592 + c778;
-            let c780: T = c593 + c778;
-            let c781: T = c594 + self.jac[5][4];
-            let c784: T = self.jac[5][5]
-                + (c597 + T::constant(0.30000000000000004) * c758);
-            let c785: T = T::constant(0.1) * c766;
-            let c786: T = c772 + c785;
-            let c787: T = c773 + c785;
-            let c789: T = c777 + T::constant(0.4) * c766;
-            let c800: T = T::constant(0.1) * c767;
-            let c801: T = c779 + c800;
-            let c802: T = c780 + c800;
-            let c804: T = c784 + T::constant(0.4) * c767;
-            let c819: T = self.obs[5][0] - reference.track[5][0];
-            let c823: T = T::constant(20.0) * c786;
-            let c836: T = T::constant(20.0) * c787;
-            let c847: T = T::constant(20.0) * c774;
-            let c860: T = T::constant(20.0) * c789;
-            let c875: T = self.obs[5][1] - reference.track[5][1];
-            let c879: T = T::constant(20.0) * c801;
-            let c892: T = T::constant(20.0) * c802;
-            let c903: T = T::constant(20.0) * c781;
-            let c916: T = T::constant(20.0) * c804;
-            let c931: T = self.obs[5][2] - reference.track[5][2];
-            let c932: T = T::constant(0.1) * c931;
-            let c944: T = self.jac[6][0];
-            let c945: T = self.jac[6][1];
-            let c953: T = self.obs_jac[6][0];
-            let c954: T = self.obs_jac[6][1];
-            let c958: T = T::constant(0.1) * c944;
-            let c959: T = c772 + c958;
-            let c960: T = c773 + c958;
-            let c961: T = c774 + self.jac[6][2];
-            let c964: T = self.jac[6][3] + (c777 + T::constant(0.4) * c944);
-            let c965: T = T::constant(0.1) * c945;
-            let c966: T = c779 + c965;
-            let c967: T = c780 + c965;
-            let c968: T = c781 + self.jac[6][4];
-            let c971: T = self.jac[6][5] + (c784 + T::constant(0.4) * c945);
-            let c973: T = T::constant(0.1) * c953;
-            let c974: T = c959 + c973;
-            let c975: T = c960 + c973;
-            let c977: T = c964 + c953 * T::constant(0.5);
-            let c988: T = T::constant(0.1) * c954;
-            let c989: T = c966 + c988;
-            let c990: T = c967 + c988;
-            let c992: T = c971 + c954 * T::constant(0.5);
-            let c1007: T = self.obs[6][0] - reference.track[6][0];
-            let c1011: T = T::constant(20.0) * c974;
-            let c1024: T = T::constant(20.0) * c975;
-            let c1035: T = T::constant(20.0) * c961;
-            let c1048: T = T::constant(20.0) * c977;
-            let c1063: T = self.obs[6][1] - reference.track[6][1];
-            let c1067: T = T::constant(20.0) * c989;
-            let c1080: T = T::constant(20.0) * c990;
-            let c1091: T = T::constant(20.0) * c968;
-            let c1104: T = T::constant(20.0) * c992;
-            let c1119: T = self.obs[6][2] - reference.track[6][2];
-            let c1120: T = T::constant(0.1) * c1119;
-            let c1133: T = self.jac[7][0];
-            let c1134: T = self.jac[7][1];
-            let c1142: T = self.obs_jac[7][0];
-            let c1143: T = self.obs_jac[7][1];
-            let c1147: T = T::constant(0.1) * c1133;
-            let c1148: T = c959 + c1147;
-            let c1149: T = c960 + c1147;
-            let c1150: T = c961 + self.jac[7][2];
-            let c1153: T = self.jac[7][3] + (c964 + T::constant(0.5) * c1133);
-            let c1154: T = T::constant(0.1) * c1134;
-            let c1155: T = c966 + c1154;
-            let c1156: T = c967 + c1154;
-            let c1157: T = c968 + self.jac[7][4];
-            let c1160: T = self.jac[7][5] + (c971 + T::constant(0.5) * c1134);
-            let c1162: T = T::constant(0.1) * c1142;
-            let c1163: T = c1148 + c1162;
-            let c1164: T = c1149 + c1162;
-            let c1166: T = c1153 + c1142 * T::constant(0.6);
-            let c1177: T = T::constant(0.1) * c1143;
-            let c1178: T = c1155 + c1177;
-            let c1179: T = c1156 + c1177;
-            let c1181: T = c1160 + c1143 * T::constant(0.6);
-            let c1196: T = self.obs[7][0] - reference.track[7][0];
-            let c1200: T = T::constant(20.0) * c1163;
-            let c1213: T = T::constant(20.0) * c1164;
-            let c1224: T = T::constant(20.0) * c1150;
-            let c1237: T = T::constant(20.0) * c1166;
-            let c1252: T = self.obs[7][1] - reference.track[7][1];
-            let c1256: T = T::constant(20.0) * c1178;
-            let c1269: T = T::constant(20.0) * c1179;
-            let c1280: T = T::constant(20.0) * c1157;
-            let c1293: T = T::constant(20.0) * c1181;
-            let c1308: T = self.obs[7][2] - reference.track[7][2];
-            let c1309: T = T::constant(0.1) * c1308;
-            let c1322: T = self.jac[8][0];
-            let c1323: T = self.jac[8][1];
-            let c1331: T = self.obs_jac[8][0];
-            let c1332: T = self.obs_jac[8][1];
-            let c1336: T = T::constant(0.1) * c1322;
-            let c1337: T = c1148 + c1336;
-            let c1338: T = c1149 + c1336;
-            let c1339: T = c1150 + self.jac[8][2];
-            let c1342: T = self.jac[8][3] + (c1153 + T::constant(0.6) * c1322);
-            let c1343: T = T::constant(0.1) * c1323;
-            let c1344: T = c1155 + c1343;
-            let c1345: T = c1156 + c1343;
-            let c1346: T = c1157 + self.jac[8][4];
-            let c1349: T = self.jac[8][5] + (c1160 + T::constant(0.6) * c1323);
-            let c1351: T = T::constant(0.1) * c1331;
-            let c1352: T = c1337 + c1351;
-            let c1353: T = c1338 + c1351;
-            let c1355: T = c1342 + c1331 * T::constant(0.7);
-            let c1366: T = T::constant(0.1) * c1332;
-            let c1367: T = c1344 + c1366;
-            let c1368: T = c1345 + c1366;
-            let c1370: T = c1349 + c1332 * T::constant(0.7);
-            let c1385: T = self.obs[8][0] - reference.track[8][0];
-            let c1389: T = T::constant(20.0) * c1352;
-            let c1402: T = T::constant(20.0) * c1353;
-            let c1413: T = T::constant(20.0) * c1339;
-            let c1426: T = T::constant(20.0) * c1355;
-            let c1441: T = self.obs[8][1] - reference.track[8][1];
-            let c1445: T = T::constant(20.0) * c1367;
-            let c1458: T = T::constant(20.0) * c1368;
-            let c1469: T = T::constant(20.0) * c1346;
-            let c1482: T = T::constant(20.0) * c1370;
-            let c1497: T = self.obs[8][2] - reference.track[8][2];
-            let c1498: T = T::constant(0.1) * c1497;
-            let c1511: T = self.jac[9][0];
-            let c1512: T = self.jac[9][1];
-            let c1520: T = self.obs_jac[9][0];
-            let c1521: T = self.obs_jac[9][1];
-            let c1525: T = T::constant(0.1) * c1511;
-            let c1526: T = c1337 + c1525;
-            let c1527: T = c1338 + c1525;
-            let c1528: T = c1339 + self.jac[9][2];
-            let c1531: T = self.jac[9][3] + (c1342 + T::constant(0.7) * c1511);
-            let c1532: T = T::constant(0.1) * c1512;
-            let c1533: T = c1344 + c1532;
-            let c1534: T = c1345 + c1532;
-            let c1535: T = c1346 + self.jac[9][4];
-            let c1538: T = self.jac[9][5] + (c1349 + T::constant(0.7) * c1512);
-            let c1540: T = T::constant(0.1) * c1520;
-            let c1541: T = c1526 + c1540;
-            let c1542: T = c1527 + c1540;
-            let c1544: T = c1531 + c1520 * T::constant(0.7999999999999999);
-            let c1555: T = T::constant(0.1) * c1521;
-            let c1556: T = c1533 + c1555;
-            let c1557: T = c1534 + c1555;
-            let c1559: T = c1538 + c1521 * T::constant(0.7999999999999999);
-            let c1574: T = self.obs[9][0] - reference.track[9][0];
-            let c1578: T = T::constant(20.0) * c1541;
-            let c1591: T = T::constant(20.0) * c1542;
-            let c1602: T = T::constant(20.0) * c1528;
-            let c1615: T = T::constant(20.0) * c1544;
-            let c1630: T = self.obs[9][1] - reference.track[9][1];
-            let c1634: T = T::constant(20.0) * c1556;
-            let c1647: T = T::constant(20.0) * c1557;
-            let c1658: T = T::constant(20.0) * c1535;
-            let c1671: T = T::constant(20.0) * c1559;
-            let c1686: T = self.obs[9][2] - reference.track[9][2];
-            let c1687: T = T::constant(0.1) * c1686;
-            let c1700: T = self.jac[10][0];
-            let c1701: T = self.jac[10][1];
-            let c1709: T = self.obs_jac[10][0];
-            let c1710: T = self.obs_jac[10][1];
-            let c1714: T = T::constant(0.1) * c1700;
-            let c1715: T = c1526 + c1714;
-            let c1716: T = c1527 + c1714;
-            let c1717: T = c1528 + self.jac[10][2];
-            let c1720: T = self.jac[10][3]
-                + (c1531 + T::constant(0.7999999999999999) * c1700);
-            let c1721: T = T::constant(0.1) * c1701;
-            let c1722: T = c1533 + c1721;
-            let c1723: T = c1534 + c1721;
-            let c1724: T = c1535 + self.jac[10][4];
-            let c1727: T = self.jac[10][5]
-                + (c1538 + T::constant(0.7999999999999999) * c1701);
-            let c1729: T = T::constant(0.1) * c1709;
-            let c1730: T = c1715 + c1729;
-            let c1731: T = c1716 + c1729;
-            let c1733: T = c1720 + c1709 * T::constant(0.8999999999999999);
-            let c1744: T = T::constant(0.1) * c1710;
-            let c1745: T = c1722 + c1744;
-            let c1746: T = c1723 + c1744;
-            let c1748: T = c1727 + c1710 * T::constant(0.8999999999999999);
-            let c1763: T = self.obs[10][0] - reference.track[10][0];
-            let c1767: T = T::constant(20.0) * c1730;
-            let c1780: T = T::constant(20.0) * c1731;
-            let c1791: T = T::constant(20.0) * c1717;
-            let c1804: T = T::constant(20.0) * c1733;
-            let c1819: T = self.obs[10][1] - reference.track[10][1];
-            let c1823: T = T::constant(20.0) * c1745;
-            let c1836: T = T::constant(20.0) * c1746;
-            let c1847: T = T::constant(20.0) * c1724;
-            let c1860: T = T::constant(20.0) * c1748;
-            let c1875: T = self.obs[10][2] - reference.track[10][2];
-            let c1876: T = T::constant(0.1) * c1875;
-            let c1889: T = self.jac[11][0];
-            let c1890: T = self.jac[11][1];
-            let c1898: T = self.obs_jac[11][0];
-            let c1899: T = self.obs_jac[11][1];
-            let c1903: T = T::constant(0.1) * c1889;
-            let c1904: T = c1715 + c1903;
-            let c1905: T = c1716 + c1903;
-            let c1906: T = c1717 + self.jac[11][2];
-            let c1909: T = self.jac[11][3]
-                + (c1720 + T::constant(0.8999999999999999) * c1889);
-            let c1910: T = T::constant(0.1) * c1890;
-            let c1911: T = c1722 + c1910;
-            let c1912: T = c1723 + c1910;
-            let c1913: T = c1724 + self.jac[11][4];
-            let c1916: T = self.jac[11][5]
-                + (c1727 + T::constant(0.8999999999999999) * c1890);
-            let c1918: T = T::constant(0.1) * c1898;
-            let c1919: T = c1904 + c1918;
-            let c1920: T = c1905 + c1918;
-            let c1922: T = c1909 + c1898 * T::constant(0.9999999999999999);
-            let c1933: T = T::constant(0.1) * c1899;
-            let c1934: T = c1911 + c1933;
-            let c1935: T = c1912 + c1933;
-            let c1937: T = c1916 + c1899 * T::constant(0.9999999999999999);
-            let c1952: T = self.obs[11][0] - reference.track[11][0];
-            let c1956: T = T::constant(20.0) * c1919;
-            let c1969: T = T::constant(20.0) * c1920;
-            let c1980: T = T::constant(20.0) * c1906;
-            let c1993: T = T::constant(20.0) * c1922;
-            let c2008: T = self.obs[11][1] - reference.track[11][1];
-            let c2012: T = T::constant(20.0) * c1934;
-            let c2025: T = T::constant(20.0) * c1935;
-            let c2036: T = T::constant(20.0) * c1913;
-            let c2049: T = T::constant(20.0) * c1937;
-            let c2064: T = self.obs[11][2] - reference.track[11][2];
-            let c2065: T = T::constant(0.1) * c2064;
-            let c2078: T = self.jac[12][0];
-            let c2079: T = self.jac[12][1];
-            let c2087: T = self.obs_jac[12][0];
-            let c2088: T = self.obs_jac[12][1];
-            let c2092: T = T::constant(0.1) * c2078;
-            let c2093: T = c1904 + c2092;
-            let c2094: T = c1905 + c2092;
-            let c2095: T = c1906 + self.jac[12][2];
-            let c2098: T = self.jac[12][3]
-                + (c1909 + T::constant(0.9999999999999999) * c2078);
-            let c2099: T = T::constant(0.1) * c2079;
-            let c2100: T = c1911 + c2099;
-            let c2101: T = c1912 + c2099;
-            let c2102: T = c1913 + self.jac[12][4];
-            let c2105: T = self.jac[12][5]
-                + (c1916 + T::constant(0.9999999999999999) * c2079);
-            let c2107: T = T::constant(0.1) * c2087;
-            let c2108: T = c2093 + c2107;
-            let c2109: T = c2094 + c2107;
-            let c2111: T = c2098 + c2087 * T::constant(1.0999999999999999);
-            let c2122: T = T::constant(0.1) * c2088;
-            let c2123: T = c2100 + c2122;
-            let c2124: T = c2101 + c2122;
-            let c2126: T = c2105 + c2088 * T::constant(1.0999999999999999);
-            let c2141: T = self.obs[12][0] - reference.track[12][0];
-            let c2145: T = T::constant(20.0) * c2108;
-            let c2158: T = T::constant(20.0) * c2109;
-            let c2169: T = T::constant(20.0) * c2095;
-            let c2182: T = T::constant(20.0) * c2111;
-            let c2197: T = self.obs[12][1] - reference.track[12][1];
-            let c2201: T = T::constant(20.0) * c2123;
-            let c2214: T = T::constant(20.0) * c2124;
-            let c2225: T = T::constant(20.0) * c2102;
-            let c2238: T = T::constant(20.0) * c2126;
-            let c2253: T = self.obs[12][2] - reference.track[12][2];
-            let c2254: T = T::constant(0.1) * c2253;
-            let c2267: T = self.jac[13][0];
-            let c2268: T = self.jac[13][1];
-            let c2276: T = self.obs_jac[13][0];
-            let c2277: T = self.obs_jac[13][1];
-            let c2281: T = T::constant(0.1) * c2267;
-            let c2282: T = c2093 + c2281;
-            let c2283: T = c2094 + c2281;
-            let c2284: T = c2095 + self.jac[13][2];
-            let c2287: T = self.jac[13][3]
-                + (c2098 + T::constant(1.0999999999999999) * c2267);
-            let c2288: T = T::constant(0.1) * c2268;
-            let c2289: T = c2100 + c2288;
-            let c2290: T = c2101 + c2288;
-            let c2291: T = c2102 + self.jac[13][4];
-            let c2294: T = self.jac[13][5]
-                + (c2105 + T::constant(1.0999999999999999) * c2268);
-            let c2296: T = T::constant(0.1) * c2276;
-            let c2297: T = c2282 + c2296;
-            let c2298: T = c2283 + c2296;
-            let c2300: T = c2287 + c2276 * T::constant(1.2);
-            let c2311: T = T::constant(0.1) * c2277;
-            let c2312: T = c2289 + c2311;
-            let c2313: T = c2290 + c2311;
-            let c2315: T = c2294 + c2277 * T::constant(1.2);
-            let c2330: T = self.obs[13][0] - reference.track[13][0];
-            let c2334: T = T::constant(20.0) * c2297;
-            let c2347: T = T::constant(20.0) * c2298;
-            let c2358: T = T::constant(20.0) * c2284;
-            let c2371: T = T::constant(20.0) * c2300;
-            let c2386: T = self.obs[13][1] - reference.track[13][1];
-            let c2390: T = T::constant(20.0) * c2312;
-            let c2403: T = T::constant(20.0) * c2313;
-            let c2414: T = T::constant(20.0) * c2291;
-            let c2427: T = T::constant(20.0) * c2315;
-            let c2442: T = self.obs[13][2] - reference.track[13][2];
-            let c2443: T = T::constant(0.1) * c2442;
-            let c2456: T = self.jac[14][0];
-            let c2457: T = self.jac[14][1];
-            let c2465: T = self.obs_jac[14][0];
-            let c2466: T = self.obs_jac[14][1];
-            let c2470: T = T::constant(0.1) * c2456;
-            let c2473: T = c2284 + self.jac[14][2];
-            let c2477: T = T::constant(0.1) * c2457;
-            let c2480: T = c2291 + self.jac[14][4];
-            let c2485: T = T::constant(0.1) * c2465;
-            let c2486: T = c2282 + c2470 + c2485;
-            let c2487: T = c2283 + c2470 + c2485;
-            let c2489: T = self.jac[14][3] + (c2287 + T::constant(1.2) * c2456)
-                + c2465 * T::constant(1.3);
-            let c2500: T = T::constant(0.1) * c2466;
-            let c2501: T = c2289 + c2477 + c2500;
-            let c2502: T = c2290 + c2477 + c2500;
-            let c2504: T = self.jac[14][5] + (c2294 + T::constant(1.2) * c2457)
-                + c2466 * T::constant(1.3);
-            let c2519: T = self.obs[14][0] - reference.track[14][0];
-            let c2523: T = T::constant(20.0) * c2486;
-            let c2536: T = T::constant(20.0) * c2487;
-            let c2547: T = T::constant(20.0) * c2473;
-            let c2560: T = T::constant(20.0) * c2489;
-            let c2575: T = self.obs[14][1] - reference.track[14][1];
-            let c2577: T = c13 + uprev[0] * T::constant(-0.1) + c0 * T::constant(0.4)
-                + c23 + c77 * c79 + c90 * c91 + c79 * c149 + c91 * c177 + c79 * c267
-                + c91 * c316 + c79 * c444 + c91 * c500 + c79 * c631 + c91 * c687
-                + c79 * c819 + c91 * c875 + c79 * c1007 + c91 * c1063 + c79 * c1196
-                + c91 * c1252 + c79 * c1385 + c91 * c1441 + c79 * c1574 + c91 * c1630
-                + c79 * c1763 + c91 * c1819 + c79 * c1952 + c91 * c2008 + c79 * c2141
-                + c91 * c2197 + c79 * c2330 + c91 * c2386 + c79 * c2519 + c91 * c2575;
-            let c2578: T = c94
-                + (c82
-                    + (c94
-                        + (c82
-                            + (c94
-                                + (c82
-                                    + (c94
-                                        + (c82
-                                            + (c94
-                                                + (c82
-                                                    + (c94
-                                                        + (c82
-                                                            + (c94
-                                                                + (c82
-                                                                    + (c94
-                                                                        + (c82
-                                                                            + (c94
-                                                                                + (c82
-                                                                                    + (c94
-                                                                                        + (c82
-                                                                                            + (c94
-                                                                                                + (c82
-                                                                                                    + (c94
-                                                                                                        + (c82
-                                                                                                            + (c94
-                                                                                                                + (c82
-                                                                                                                    + (c94
-                                                                                                                        + (c82
-                                                                                                                            + (T::constant(0.4) + c82 + c94))))))))))))))))))))))))))));
-            let c2579: T = T::constant(20.0) * c2501;
-            let c2583: T = c50 * c84 + c52 * c96 + c50 * c153 + c52 * c181 + c50 * c271
-                + c52 * c320 + c50 * c448 + c52 * c504 + c50 * c635 + c52 * c691
-                + c50 * c823 + c52 * c879 + c50 * c1011 + c52 * c1067 + c50 * c1200
-                + c52 * c1256 + c50 * c1389 + c52 * c1445 + c50 * c1578 + c52 * c1634
-                + c50 * c1767 + c52 * c1823 + c50 * c1956 + c52 * c2012 + c50 * c2145
-                + c52 * c2201 + c50 * c2334 + c52 * c2390 + c50 * c2523 + c52 * c2579;
-            let c2587: T = c13 + c0 * T::constant(-0.1) + c2 * T::constant(0.4)
-                + c4 * T::constant(-0.1) + c149 * c160 + c177 * c188 + c160 * c267
-                + c188 * c316 + c160 * c444 + c188 * c500 + c160 * c631 + c188 * c687
-                + c160 * c819 + c188 * c875 + c160 * c1007 + c188 * c1063 + c160 * c1196
-                + c188 * c1252 + c160 * c1385 + c188 * c1441 + c160 * c1574
-                + c188 * c1630 + c160 * c1763 + c188 * c1819 + c160 * c1952
-                + c188 * c2008 + c160 * c2141 + c188 * c2197 + c160 * c2330
-                + c188 * c2386 + c160 * c2519 + c188 * c2575;
-            let c2588: T = c191
-                + (c163
-                    + (c191
-                        + (c163
-                            + (c191
-                                + (c163
-                                    + (c191
-                                        + (c163
-                                            + (c191
-                                                + (c163
-                                                    + (c191
-                                                        + (c163
-                                                            + (c191
-                                                                + (c163
-                                                                    + (c191
-                                                                        + (c163
-                                                                            + (c191
-                                                                                + (c163
-                                                                                    + (c191
-                                                                                        + (c163
-                                                                                            + (c191
-                                                                                                + (c163
-                                                                                                    + (c191
-                                                                                                        + (c163
-                                                                                                            + (c191
-                                                                                                                + (c163
-                                                                                                                    + (T::constant(-0.1) + c163
-                                                                                                                        + c191))))))))))))))))))))))))));
-            let c2590: T = c127 * c160 + c137 * c188 + c160 * c236 + c188 * c250
-                + c160 * c411 + c188 * c426 + c160 * c599 + c188 * c614 + c160 * c786
-                + c188 * c801 + c160 * c974 + c188 * c989 + c160 * c1163 + c188 * c1178
-                + c160 * c1352 + c188 * c1367 + c160 * c1541 + c188 * c1556
-                + c160 * c1730 + c188 * c1745 + c160 * c1919 + c188 * c1934
-                + c160 * c2108 + c188 * c2123 + c160 * c2297 + c188 * c2312
-                + c160 * c2486 + c188 * c2501;
-            let c2591: T = c195
-                + (c166
-                    + (c195
-                        + (c166
-                            + (c195
-                                + (c166
-                                    + (c195
-                                        + (c166
-                                            + (c195
-                                                + (c166
-                                                    + (c195
-                                                        + (c166
-                                                            + (c195
-                                                                + (c166
-                                                                    + (c195
-                                                                        + (c166
-                                                                            + (c195
-                                                                                + (c166
-                                                                                    + (c195
-                                                                                        + (c166
-                                                                                            + (c195
-                                                                                                + (c166
-                                                                                                    + (c195
-                                                                                                        + (c166
-                                                                                                            + (c195
-                                                                                                                + (c166
-                                                                                                                    + (T::constant(0.4) + c166 + c195))))))))))))))))))))))))));
-            let c2592: T = T::constant(20.0) * c2502;
-            let c2596: T = c50 * c168 + c52 * c197 + c50 * c284 + c52 * c333 + c50 * c461
-                + c52 * c517 + c50 * c648 + c52 * c704 + c50 * c836 + c52 * c892
-                + c50 * c1024 + c52 * c1080 + c50 * c1213 + c52 * c1269 + c50 * c1402
-                + c52 * c1458 + c50 * c1591 + c52 * c1647 + c50 * c1780 + c52 * c1836
-                + c50 * c1969 + c52 * c2025 + c50 * c2158 + c52 * c2214 + c50 * c2347
-                + c52 * c2403 + c50 * c2536 + c52 * c2592;
-            let c2600: T = c110 * c168 + c112 * c197 + c110 * c284 + c112 * c333
-                + c110 * c461 + c112 * c517 + c110 * c648 + c112 * c704 + c110 * c836
-                + c112 * c892 + c110 * c1024 + c112 * c1080 + c110 * c1213 + c112 * c1269
-                + c110 * c1402 + c112 * c1458 + c110 * c1591 + c112 * c1647
-                + c110 * c1780 + c112 * c1836 + c110 * c1969 + c112 * c2025
-                + c110 * c2158 + c112 * c2214 + c110 * c2347 + c112 * c2403
-                + c110 * c2536 + c112 * c2592;
-            let c2603: T = T::constant(20.0) * c2480;
-            let c2605: T = c13 + c23 + c4 * T::constant(0.30000000000000004)
-                + c267 * c295 + c316 * c344 + c444 * c472 + c500 * c528 + c631 * c659
-                + c687 * c715 + c819 * c847 + c875 * c903 + c1007 * c1035 + c1063 * c1091
-                + c1196 * c1224 + c1252 * c1280 + c1385 * c1413 + c1441 * c1469
-                + c1574 * c1602 + c1630 * c1658 + c1763 * c1791 + c1819 * c1847
-                + c1952 * c1980 + c2008 * c2036 + c2141 * c2169 + c2197 * c2225
-                + c2330 * c2358 + c2386 * c2414 + c2519 * c2547 + c2575 * c2603;
-            let c2607: T = c50 * c295 + c52 * c344 + c50 * c472 + c52 * c528 + c50 * c659
-                + c52 * c715 + c50 * c847 + c52 * c903 + c50 * c1035 + c52 * c1091
-                + c50 * c1224 + c52 * c1280 + c50 * c1413 + c52 * c1469 + c50 * c1602
-                + c52 * c1658 + c50 * c1791 + c52 * c1847 + c50 * c1980 + c52 * c2036
-                + c50 * c2169 + c52 * c2225 + c50 * c2358 + c52 * c2414 + c50 * c2547
-                + c52 * c2603;
-            let c2609: T = c236 * c295 + c250 * c344 + c411 * c472 + c426 * c528
-                + c599 * c659 + c614 * c715 + c786 * c847 + c801 * c903 + c974 * c1035
-                + c989 * c1091 + c1163 * c1224 + c1178 * c1280 + c1352 * c1413
-                + c1367 * c1469 + c1541 * c1602 + c1556 * c1658 + c1730 * c1791
-                + c1745 * c1847 + c1919 * c1980 + c1934 * c2036 + c2108 * c2169
-                + c2123 * c2225 + c2297 * c2358 + c2312 * c2414 + c2486 * c2547
-                + c2501 * c2603;
-            let c2611: T = T::constant(-0.1) + c110 * c295 + c112 * c344 + c110 * c472
-                + c112 * c528 + c110 * c659 + c112 * c715 + c110 * c847 + c112 * c903
-                + c110 * c1035 + c112 * c1091 + c110 * c1224 + c112 * c1280
-                + c110 * c1413 + c112 * c1469 + c110 * c1602 + c112 * c1658
-                + c110 * c1791 + c112 * c1847 + c110 * c1980 + c112 * c2036
-                + c110 * c2169 + c112 * c2225 + c110 * c2358 + c112 * c2414
-                + c110 * c2547 + c112 * c2603;
-            let c2613: T = c237 * c295 + c251 * c344 + c412 * c472 + c427 * c528
-                + c600 * c659 + c615 * c715 + c787 * c847 + c802 * c903 + c975 * c1035
-                + c990 * c1091 + c1164 * c1224 + c1179 * c1280 + c1353 * c1413
-                + c1368 * c1469 + c1542 * c1602 + c1557 * c1658 + c1731 * c1791
-                + c1746 * c1847 + c1920 * c1980 + c1935 * c2036 + c2109 * c2169
-                + c2124 * c2225 + c2298 * c2358 + c2313 * c2414 + c2487 * c2547
-                + c2502 * c2603;
-            let c2615: T = T::constant(0.30000000000000004) + c217 * c295 + c219 * c344
-                + c400 * c472 + c406 * c528 + c587 * c659 + c594 * c715 + c774 * c847
-                + c781 * c903 + c961 * c1035 + c968 * c1091 + c1150 * c1224
-                + c1157 * c1280 + c1339 * c1413 + c1346 * c1469 + c1528 * c1602
-                + c1535 * c1658 + c1717 * c1791 + c1724 * c1847 + c1906 * c1980
-                + c1913 * c2036 + c2095 * c2169 + c2102 * c2225 + c2284 * c2358
-                + c2291 * c2414 + c2473 * c2547 + c2480 * c2603;
-            let c2616: T = T::constant(20.0) * c2504;
-            let c2620: T = c50 * c305 + c52 * c357 + c50 * c485 + c52 * c541 + c50 * c672
-                + c52 * c728 + c50 * c860 + c52 * c916 + c50 * c1048 + c52 * c1104
-                + c50 * c1237 + c52 * c1293 + c50 * c1426 + c52 * c1482 + c50 * c1615
-                + c52 * c1671 + c50 * c1804 + c52 * c1860 + c50 * c1993 + c52 * c2049
-                + c50 * c2182 + c52 * c2238 + c50 * c2371 + c52 * c2427 + c50 * c2560
-                + c52 * c2616;
-            let c2624: T = c110 * c305 + c112 * c357 + c110 * c485 + c112 * c541
-                + c110 * c672 + c112 * c728 + c110 * c860 + c112 * c916 + c110 * c1048
-                + c112 * c1104 + c110 * c1237 + c112 * c1293 + c110 * c1426
-                + c112 * c1482 + c110 * c1615 + c112 * c1671 + c110 * c1804
-                + c112 * c1860 + c110 * c1993 + c112 * c2049 + c110 * c2182
-                + c112 * c2238 + c110 * c2371 + c112 * c2427 + c110 * c2560
-                + c112 * c2616;
-            let c2628: T = c217 * c305 + c219 * c357 + c400 * c485 + c406 * c541
-                + c587 * c672 + c594 * c728 + c774 * c860 + c781 * c916 + c961 * c1048
-                + c968 * c1104 + c1150 * c1237 + c1157 * c1293 + c1339 * c1426
-                + c1346 * c1482 + c1528 * c1615 + c1535 * c1671 + c1717 * c1804
-                + c1724 * c1860 + c1906 * c1993 + c1913 * c2049 + c2095 * c2182
-                + c2102 * c2238 + c2284 * c2371 + c2291 * c2427 + c2473 * c2560
-                + c2480 * c2616;
-            let c2631: T = self.obs[14][2] - reference.track[14][2];
-            let c2632: T = T::constant(0.1) * c2631;
-            let c2633: T = c17 + uprev[1] * T::constant(-0.1) + c1 * T::constant(0.4)
-                + c27 + c77 * c84 + c90 * c96
-                + T::constant(0.1) * (self.obs[0][2] - reference.track[0][2])
-                + c149 * c153 + c177 * c181 + c209 + c267 * c271 + c316 * c320 + c373
-                + c444 * c448 + c500 * c504 + c557 + c631 * c635 + c687 * c691 + c744
-                + c819 * c823 + c875 * c879 + c932 + c1007 * c1011 + c1063 * c1067
-                + c1120 + c1196 * c1200 + c1252 * c1256 + c1309 + c1385 * c1389
-                + c1441 * c1445 + c1498 + c1574 * c1578 + c1630 * c1634 + c1687
-                + c1763 * c1767 + c1819 * c1823 + c1876 + c1952 * c1956 + c2008 * c2012
-                + c2065 + c2141 * c2145 + c2197 * c2201 + c2254 + c2330 * c2334
-                + c2386 * c2390 + c2443 + c2519 * c2523 + c2575 * c2579 + c2632;
-            let c2634: T = T::constant(0.010000000000000002)
-                + (T::constant(0.010000000000000002)
-                    + (T::constant(0.010000000000000002)
-                        + (T::constant(0.010000000000000002)
-                            + (T::constant(0.010000000000000002)
-                                + (T::constant(0.010000000000000002)
-                                    + (T::constant(0.010000000000000002)
-                                        + (T::constant(0.010000000000000002)
-                                            + (T::constant(0.010000000000000002)
-                                                + (T::constant(0.010000000000000002)
-                                                    + (T::constant(0.010000000000000002)
-                                                        + (T::constant(0.010000000000000002)
-                                                            + (T::constant(0.010000000000000002)
-                                                                + (T::constant(0.010000000000000002)
-                                                                    + (T::constant(0.4) + c64 * c84 + c70 * c96
-                                                                        + T::constant(0.010000000000000002) + c127 * c153
-                                                                        + c137 * c181) + c236 * c271 + c250 * c320) + c411 * c448
-                                                                + c426 * c504) + c599 * c635 + c614 * c691) + c786 * c823
-                                                        + c801 * c879) + c974 * c1011 + c989 * c1067)
-                                                + c1163 * c1200 + c1178 * c1256) + c1352 * c1389
-                                            + c1367 * c1445) + c1541 * c1578 + c1556 * c1634)
-                                    + c1730 * c1767 + c1745 * c1823) + c1919 * c1956
-                                + c1934 * c2012) + c2108 * c2145 + c2123 * c2201)
-                        + c2297 * c2334 + c2312 * c2390) + c2486 * c2523
-                    + c2501 * c2579);
-            let c2635: T = c17 + c1 * T::constant(-0.1) + c3 * T::constant(0.4)
-                + c5 * T::constant(-0.1) + c149 * c168 + c177 * c197 + c209 + c267 * c284
-                + c316 * c333 + c373 + c444 * c461 + c500 * c517 + c557 + c631 * c648
-                + c687 * c704 + c744 + c819 * c836 + c875 * c892 + c932 + c1007 * c1024
-                + c1063 * c1080 + c1120 + c1196 * c1213 + c1252 * c1269 + c1309
-                + c1385 * c1402 + c1441 * c1458 + c1498 + c1574 * c1591 + c1630 * c1647
-                + c1687 + c1763 * c1780 + c1819 * c1836 + c1876 + c1952 * c1969
-                + c2008 * c2025 + c2065 + c2141 * c2158 + c2197 * c2214 + c2254
-                + c2330 * c2347 + c2386 * c2403 + c2443 + c2519 * c2536 + c2575 * c2592
-                + c2632;
-            let c2636: T = T::constant(0.010000000000000002)
-                + (T::constant(0.010000000000000002)
-                    + (T::constant(0.010000000000000002)
-                        + (T::constant(0.010000000000000002)
-                            + (T::constant(0.010000000000000002)
-                                + (T::constant(0.010000000000000002)
-                                    + (T::constant(0.010000000000000002)
-                                        + (T::constant(0.010000000000000002)
-                                            + (T::constant(0.010000000000000002)
-                                                + (T::constant(0.010000000000000002)
-                                                    + (T::constant(0.010000000000000002)
-                                                        + (T::constant(0.010000000000000002)
-                                                            + (T::constant(0.010000000000000002)
-                                                                + (T::constant(0.010000000000000002)
-                                                                    + (T::constant(-0.1) + c127 * c168 + c137 * c197)
-                                                                    + c236 * c284 + c250 * c333) + c411 * c461 + c426 * c517)
-                                                            + c599 * c648 + c614 * c704) + c786 * c836 + c801 * c892)
-                                                    + c974 * c1024 + c989 * c1080) + c1163 * c1213
-                                                + c1178 * c1269) + c1352 * c1402 + c1367 * c1458)
-                                        + c1541 * c1591 + c1556 * c1647) + c1730 * c1780
-                                    + c1745 * c1836) + c1919 * c1969 + c1934 * c2025)
-                            + c2108 * c2158 + c2123 * c2214) + c2297 * c2347
-                        + c2312 * c2403) + c2486 * c2536 + c2501 * c2592);
-            let c2637: T = T::constant(0.010000000000000002)
-                + (T::constant(0.010000000000000002)
-                    + (T::constant(0.010000000000000002)
-                        + (T::constant(0.010000000000000002)
-                            + (T::constant(0.010000000000000002)
-                                + (T::constant(0.010000000000000002)
-                                    + (T::constant(0.010000000000000002)
-                                        + (T::constant(0.010000000000000002)
-                                            + (T::constant(0.010000000000000002)
-                                                + (T::constant(0.010000000000000002)
-                                                    + (T::constant(0.010000000000000002)
-                                                        + (T::constant(0.010000000000000002)
-                                                            + (T::constant(0.010000000000000002)
-                                                                + (T::constant(0.010000000000000002)
-                                                                    + (T::constant(0.4) + c128 * c168 + c138 * c197)
-                                                                    + c237 * c284 + c251 * c333) + c412 * c461 + c427 * c517)
-                                                            + c600 * c648 + c615 * c704) + c787 * c836 + c802 * c892)
-                                                    + c975 * c1024 + c990 * c1080) + c1164 * c1213
-                                                + c1179 * c1269) + c1353 * c1402 + c1368 * c1458)
-                                        + c1542 * c1591 + c1557 * c1647) + c1731 * c1780
-                                    + c1746 * c1836) + c1920 * c1969 + c1935 * c2025)
-                            + c2109 * c2158 + c2124 * c2214) + c2298 * c2347
-                        + c2313 * c2403) + c2487 * c2536 + c2502 * c2592);
-            let c2639: T = c17 + c27 + c5 * T::constant(0.30000000000000004)
-                + c267 * c305 + c316 * c357 + c373 + c444 * c485 + c500 * c541
-                + T::constant(0.2) * c556 + c631 * c672 + c687 * c728
-                + T::constant(0.30000000000000004) * c743 + c819 * c860 + c875 * c916
-                + T::constant(0.4) * c931 + c1007 * c1048 + c1063 * c1104
-                + T::constant(0.5) * c1119 + c1196 * c1237 + c1252 * c1293
-                + T::constant(0.6) * c1308 + c1385 * c1426 + c1441 * c1482
-                + T::constant(0.7) * c1497 + c1574 * c1615 + c1630 * c1671
-                + T::constant(0.7999999999999999) * c1686 + c1763 * c1804 + c1819 * c1860
-                + T::constant(0.8999999999999999) * c1875 + c1952 * c1993 + c2008 * c2049
-                + T::constant(0.9999999999999999) * c2064 + c2141 * c2182 + c2197 * c2238
-                + T::constant(1.0999999999999999) * c2253 + c2330 * c2371 + c2386 * c2427
-                + T::constant(1.2) * c2442 + c2519 * c2560 + c2575 * c2616
-                + T::constant(1.3) * c2631;
-            let c2641: T = T::constant(0.04000000000000001)
-                + (T::constant(0.010000000000000002) + (c236 * c305 + c250 * c357)
-                    + c411 * c485 + c426 * c541 + T::constant(0.020000000000000004)
-                    + c599 * c672 + c614 * c728 + T::constant(0.030000000000000006)
-                    + c786 * c860 + c801 * c916) + c974 * c1048 + c989 * c1104
-                + T::constant(0.05) + c1163 * c1237 + c1178 * c1293 + T::constant(0.06)
-                + c1352 * c1426 + c1367 * c1482 + T::constant(0.06999999999999999)
-                + c1541 * c1615 + c1556 * c1671 + T::constant(0.08) + c1730 * c1804
-                + c1745 * c1860 + T::constant(0.09) + c1919 * c1993 + c1934 * c2049
-                + T::constant(0.09999999999999999) + c2108 * c2182 + c2123 * c2238
-                + T::constant(0.10999999999999999) + c2297 * c2371 + c2312 * c2427
-                + T::constant(0.12) + c2486 * c2560 + c2501 * c2616 + T::constant(0.13);
-            let c2642: T = T::constant(0.04000000000000001)
-                + (T::constant(0.010000000000000002)
-                    + (T::constant(-0.1) + c237 * c305 + c251 * c357) + c412 * c485
-                    + c427 * c541 + T::constant(0.020000000000000004) + c600 * c672
-                    + c615 * c728 + T::constant(0.030000000000000006) + c787 * c860
-                    + c802 * c916) + c975 * c1048 + c990 * c1104 + T::constant(0.05)
-                + c1164 * c1237 + c1179 * c1293 + T::constant(0.06) + c1353 * c1426
-                + c1368 * c1482 + T::constant(0.06999999999999999) + c1542 * c1615
-                + c1557 * c1671 + T::constant(0.08) + c1731 * c1804 + c1746 * c1860
-                + T::constant(0.09) + c1920 * c1993 + c1935 * c2049
-                + T::constant(0.09999999999999999) + c2109 * c2182 + c2124 * c2238
-                + T::constant(0.10999999999999999) + c2298 * c2371 + c2313 * c2427
-                + T::constant(0.12) + c2487 * c2560 + c2502 * c2616 + T::constant(0.13);
-            let c2644: T = T::constant(0.010000000000000002)
-                + (T::constant(0.30000000000000004) + c238 * c305 + c252 * c357)
-                + c414 * c485 + c429 * c541 + T::constant(0.04000000000000001)
-                + c602 * c672 + c617 * c728 + T::constant(0.09000000000000002)
-                + c789 * c860 + c804 * c916 + T::constant(0.16000000000000003)
-                + c977 * c1048 + c992 * c1104 + T::constant(0.25) + c1166 * c1237
-                + c1181 * c1293 + T::constant(0.36) + c1355 * c1426 + c1370 * c1482
-                + T::constant(0.48999999999999994) + c1544 * c1615 + c1559 * c1671
-                + T::constant(0.6399999999999999) + c1733 * c1804 + c1748 * c1860
-                + T::constant(0.8099999999999998) + c1922 * c1993 + c1937 * c2049
-                + T::constant(0.9999999999999998) + c2111 * c2182 + c2126 * c2238
-                + T::constant(1.2099999999999997) + c2300 * c2371 + c2315 * c2427
-                + T::constant(1.44) + c2489 * c2560 + c2504 * c2616
-                + T::constant(1.6900000000000002);
-            qp.h[0][0] = c2578;
-            qp.h[1][0] = c2583;
-            qp.h[0][1] = c2583;
-            qp.h[1][1] = c2634;
-            qp.h[2][0] = c2588;
-            qp.h[0][2] = c2588;
-            qp.h[2][1] = c2590;
-            qp.h[1][2] = c2590;
-            qp.h[2][2] = c2591;
-            qp.h[3][0] = c2596;
-            qp.h[0][3] = c2596;
-            qp.h[3][1] = c2636;
-            qp.h[1][3] = c2636;
-            qp.h[3][2] = c2600;
-            qp.h[2][3] = c2600;
-            qp.h[3][3] = c2637;
-            qp.h[4][0] = c2607;
-            qp.h[0][4] = c2607;
-            qp.h[4][1] = c2609;
-            qp.h[1][4] = c2609;
-            qp.h[4][2] = c2611;
-            qp.h[2][4] = c2611;
-            qp.h[4][3] = c2613;
-            qp.h[3][4] = c2613;
-            qp.h[4][4] = c2615;
-            qp.h[5][0] = c2620;
-            qp.h[0][5] = c2620;
-            qp.h[5][1] = c2641;
-            qp.h[1][5] = c2641;
-            qp.h[5][2] = c2624;
-            qp.h[2][5] = c2624;
-            qp.h[5][3] = c2642;
-            qp.h[3][5] = c2642;
-            qp.h[5][4] = c2628;
-            qp.h[4][5] = c2628;
-            qp.h[5][5] = c2644;
-            qp.g[0] = c2577;
-            qp.g[1] = c2633;
-            qp.g[2] = c2587;
-            qp.g[3] = c2635;
-            qp.g[4] = c2605;
-            qp.g[5] = c2639;
-        }
-    }
-    #[inline(always)]
-    fn bounds(
-        &self,
-        qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
-        reference: &UnicycleReference<T>,
-        params: &UnicycleParams<T>,
-    ) {
-        let p = params.scalars();
-        let uprev = reference.previous_input.to_array();
-        let lo: [T; 2usize] = [T::constant(0.0), T::constant(-1.5)];
-        let hi: [T; 2usize] = [T::constant(1.0), T::constant(1.5)];
-        for j in 0..3usize {
-            for i in 0..2usize {
-                qp.lb[j * 2usize + i] = lo[i];
-                qp.ub[j * 2usize + i] = hi[i];
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 3usize]) -> Self {
+            Self {
+                x: values[0usize],
+                y: values[1usize],
+                theta: values[2usize],
             }
         }
     }
-    fn increment_limits(params: &UnicycleParams<T>) -> [(T, T); 2usize] {
-        let p = params.scalars();
-        let (lo, hi): ([T; 2usize], [T; 2usize]) = (
-            [
-                -<T as ::mpc_runtime::Real>::INFINITY,
-                -<T as ::mpc_runtime::Real>::INFINITY,
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize> for UnicycleState<S> {
+        fn to_array(&self) -> [S; 3usize] {
+            UnicycleState::to_array(self)
+        }
+        fn from_array(values: [S; 3usize]) -> Self {
+            UnicycleState::from_array(values)
+        }
+    }
+    impl<S: Copy> UnicycleInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 2usize] {
+            [self.v, self.w]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 2usize]) -> Self {
+            Self {
+                v: values[0usize],
+                w: values[1usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for UnicycleInput<S> {
+        fn to_array(&self) -> [S; 2usize] {
+            UnicycleInput::to_array(self)
+        }
+        fn from_array(values: [S; 2usize]) -> Self {
+            UnicycleInput::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for UnicycleParams<S> {
+        fn default() -> Self {
+            Self {
+                _scalar: ::core::marker::PhantomData,
+            }
+        }
+    }
+    impl<S: Copy> UnicycleParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 0usize] {
+            []
+        }
+    }
+    impl<S: Copy + Default> UnicycleParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 0usize]) -> Self {
+            Self { ..Default::default() }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> UnicycleParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for UnicycleReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 3usize]; 15usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> UnicycleReference<S> {
+        /// The same reference row at every stage.
+        pub fn constant(row: [S; 3usize]) -> Self {
+            Self {
+                track: [row; 15usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl Unicycle {
+        /// Number of states.
+        pub const STATES: usize = 3usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 2usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 15usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 3usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 3usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 2usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 0usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 6usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 0usize;
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t6: S = t3 * ::mpc_runtime::Scalar::cos(t2);
+            let t8: S = t3 * ::mpc_runtime::Scalar::sin(t2);
+            [t6, t8, t4]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t14: S = t4 * S::constant(0.025);
+            let t15: S = t2 + t14;
+            let t17: S = t3 * ::mpc_runtime::Scalar::cos(t15);
+            let t19: S = t3 * ::mpc_runtime::Scalar::sin(t15);
+            let t29: S = t4 * S::constant(0.05);
+            let t30: S = t2 + t29;
+            let t53: S = S::constant(0.008333333333333333)
+                * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
+            let t54: S = t2 + t53;
+            let t63: S = t14 + t54;
+            let t65: S = t3 * ::mpc_runtime::Scalar::cos(t63);
+            let t67: S = t3 * ::mpc_runtime::Scalar::sin(t63);
+            let t76: S = t29 + t54;
+            let t86: S = x[0]
+                + (t3 * ::mpc_runtime::Scalar::cos(t30)
+                    + (t3 * ::mpc_runtime::Scalar::cos(t2)
+                        + (t17 + t17) * S::constant(2.0)))
+                    * S::constant(0.008333333333333333)
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::cos(t76)
+                        + (t3 * ::mpc_runtime::Scalar::cos(t54)
+                            + S::constant(2.0) * (t65 + t65)));
+            let t92: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::sin(t30)
+                        + (t3 * ::mpc_runtime::Scalar::sin(t2)
+                            + S::constant(2.0) * (t19 + t19)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::sin(t76)
+                        + (t3 * ::mpc_runtime::Scalar::sin(t54)
+                            + S::constant(2.0) * (t67 + t67)));
+            let t93: S = t53 + t54;
+            [t86, t92, t93]
+        }
+        /// The declared outputs.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+        ) -> [S; 2usize] {
+            let t2: S = x[2];
+            let t96: S = x[0] + ::mpc_runtime::Scalar::cos(t2) * S::constant(0.2);
+            let t98: S = x[1] + ::mpc_runtime::Scalar::sin(t2) * S::constant(0.2);
+            [t96, t98]
+        }
+        ///The step and its Jacobian's 6 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> ([S; 3usize], [S; 6usize]) {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t5: S = ::mpc_runtime::Scalar::cos(t2);
+            let t7: S = ::mpc_runtime::Scalar::sin(t2);
+            let t14: S = t4 * S::constant(0.025);
+            let t15: S = t2 + t14;
+            let t16: S = ::mpc_runtime::Scalar::cos(t15);
+            let t17: S = t3 * t16;
+            let t18: S = ::mpc_runtime::Scalar::sin(t15);
+            let t19: S = t3 * t18;
+            let t29: S = t4 * S::constant(0.05);
+            let t30: S = t2 + t29;
+            let t31: S = ::mpc_runtime::Scalar::cos(t30);
+            let t33: S = ::mpc_runtime::Scalar::sin(t30);
+            let t41: S = (t3 * t31 + (t3 * t5 + (t17 + t17) * S::constant(2.0)))
+                * S::constant(0.008333333333333333);
+            let t53: S = S::constant(0.008333333333333333)
+                * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
+            let t54: S = t2 + t53;
+            let t55: S = ::mpc_runtime::Scalar::cos(t54);
+            let t57: S = ::mpc_runtime::Scalar::sin(t54);
+            let t63: S = t14 + t54;
+            let t64: S = ::mpc_runtime::Scalar::cos(t63);
+            let t65: S = t3 * t64;
+            let t66: S = ::mpc_runtime::Scalar::sin(t63);
+            let t67: S = t3 * t66;
+            let t76: S = t29 + t54;
+            let t77: S = ::mpc_runtime::Scalar::cos(t76);
+            let t79: S = ::mpc_runtime::Scalar::sin(t76);
+            let t85: S = S::constant(0.008333333333333333)
+                * (t3 * t77 + (t3 * t55 + S::constant(2.0) * (t65 + t65)));
+            let t86: S = x[0] + t41 + t85;
+            let t92: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t3 * t33 + (t3 * t7 + S::constant(2.0) * (t19 + t19)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t79 + (t3 * t57 + S::constant(2.0) * (t67 + t67)));
+            let t93: S = t53 + t54;
+            let t104: S = -t18;
+            let t105: S = t3 * t104;
+            let t108: S = -t33;
+            let t115: S = -t57;
+            let t120: S = -t66;
+            let t121: S = t3 * t120;
+            let t128: S = -t79;
+            let t135: S = S::constant(0.008333333333333333)
+                * (t3 * t108 + (t3 * -t7 + S::constant(2.0) * (t105 + t105)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t128 + (t3 * t115 + S::constant(2.0) * (t121 + t121)));
+            let t136: S = t41 + t85;
+            let t170: S = S::constant(0.008333333333333333)
+                * (t31 + (t5 + S::constant(2.0) * (t16 + t16)))
+                + S::constant(0.008333333333333333)
+                    * (t77 + (t55 + S::constant(2.0) * (t64 + t64)));
+            let t176: S = S::constant(0.008333333333333333)
+                * (t33 + (t7 + S::constant(2.0) * (t18 + t18)))
+                + S::constant(0.008333333333333333)
+                    * (t79 + (t57 + S::constant(2.0) * (t66 + t66)));
+            let t178: S = t3 * (S::constant(0.025) * t104);
+            let t179: S = t3 * (S::constant(0.025) * t16);
+            let t209: S = t3 * (t120 * S::constant(0.07500000000000001));
+            let t211: S = t3 * (t64 * S::constant(0.07500000000000001));
+            let t230: S = S::constant(0.008333333333333333)
+                * (t3 * (S::constant(0.05) * t108) + S::constant(2.0) * (t178 + t178))
+                + S::constant(0.008333333333333333)
+                    * (t3 * (t128 * S::constant(0.1))
+                        + (t3 * (S::constant(0.05) * t115)
+                            + S::constant(2.0) * (t209 + t209)));
+            let t236: S = S::constant(0.008333333333333333)
+                * (t3 * (S::constant(0.05) * t31) + S::constant(2.0) * (t179 + t179))
+                + S::constant(0.008333333333333333)
+                    * (t3 * (t77 * S::constant(0.1))
+                        + (t3 * (S::constant(0.05) * t55)
+                            + S::constant(2.0) * (t211 + t211)));
+            ([t86, t92, t93], [t135, t136, t170, t230, t176, t236])
+        }
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+        ) -> ([S; 3usize], [S; 2usize]) {
+            let t2: S = x[2];
+            let t7: S = ::mpc_runtime::Scalar::sin(t2);
+            let t95: S = ::mpc_runtime::Scalar::cos(t2) * S::constant(0.2);
+            let t96: S = x[0] + t95;
+            let t98: S = x[1] + t7 * S::constant(0.2);
+            let t237: S = S::constant(0.2) * -t7;
+            ([t96, t98, t2], [t237, t95])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t96: S = x[0] + ::mpc_runtime::Scalar::cos(t2) * S::constant(0.2);
+            let t98: S = x[1] + ::mpc_runtime::Scalar::sin(t2) * S::constant(0.2);
+            [t96, t98, t2]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for Unicycle<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "Unicycle",
+            states: &["x", "y", "theta"],
+            inputs: &["v", "w"],
+            params: &[],
+            outputs: &["px", "py"],
+            prediction: 15usize,
+            control: 3usize,
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::Output(0usize),
+                ::mpc_runtime::mpc::Quantity::Output(1usize),
+                ::mpc_runtime::mpc::Quantity::State(2usize),
             ],
-            [<T as ::mpc_runtime::Real>::INFINITY, <T as ::mpc_runtime::Real>::INFINITY],
-        );
-        ::core::array::from_fn(|i| (lo[i], hi[i]))
-    }
-    fn value_and_gradient(
-        &mut self,
-        moves: &[[T; 2usize]; 3usize],
-        state: &UnicycleState<T>,
-        reference: &UnicycleReference<T>,
-        params: &UnicycleParams<T>,
-    ) -> Result<(T, [[T; 2usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            track: &[
+                (::mpc_runtime::mpc::Quantity::Output(0usize), 10f64),
+                (::mpc_runtime::mpc::Quantity::Output(1usize), 10f64),
+                (::mpc_runtime::mpc::Quantity::State(2usize), 0.5f64),
+            ],
+            terminal: &[],
+            input_weight: &[0.1f64, 0.1f64],
+            input_rate_weight: &[0.05f64, 0.05f64],
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
+                    soft: None,
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-1.5f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
+                    soft: None,
+                },
+            ],
+            penalties: &[],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Ltv,
+            warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
         };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..15usize {
-            let (next, jac) = Unicycle::linearize(
-                &self.xbar[k],
-                &moves[k.min(2usize)],
-                &p,
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&Unicycle::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&Unicycle::outputs(&x, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            panic!("{} has no penalty {j}", "Unicycle")
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for UnicycleKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 6usize, 0usize>
+    for UnicycleKernels<T> {
+        type State = UnicycleState<T>;
+        type Reference = UnicycleReference<T>;
+        type Params = UnicycleParams<T>;
+        type States = [[T; 3usize]; 15usize];
+        const LINEARIZATION_OPERATIONS: usize = Unicycle::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = Unicycle::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = Unicycle::OBJECTIVE_OPERATIONS;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>) {}
+        fn check(
+            state: &UnicycleState<T>,
+            reference: &UnicycleReference<T>,
+            params: &UnicycleParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 2usize]; 3usize],
+            state: &UnicycleState<T>,
+            reference: &UnicycleReference<T>,
+            params: &UnicycleParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..15usize {
+                let u = moves[k.min(2usize)];
+                let (next, jac) = Unicycle::linearize(&self.xbar[k], &u, &p);
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+                let (obs, obs_jac) = Unicycle::observe(&next, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[2usize] - reference.track[k][2usize];
+                cost += T::constant(0.5) * e * e;
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &UnicycleReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c0: T = moves[0][0];
+                let c1: T = moves[0][1];
+                let c2: T = moves[1][0];
+                let c3: T = moves[1][1];
+                let c4: T = moves[2][0];
+                let c5: T = moves[2][1];
+                let c13: T = uref[0] * T::constant(-0.2);
+                let c17: T = uref[1] * T::constant(-0.2);
+                let c23: T = c2 * T::constant(-0.1);
+                let c27: T = c3 * T::constant(-0.1);
+                let c50: T = self.jac[0][2];
+                let c51: T = self.jac[0][3];
+                let c52: T = self.jac[0][4];
+                let c53: T = self.jac[0][5];
+                let c64: T = c51 + T::constant(0.1) * self.obs_jac[0][0];
+                let c70: T = c53 + T::constant(0.1) * self.obs_jac[0][1];
+                let c77: T = self.obs[0][0] - reference.track[0][0];
+                let c79: T = c50 * T::constant(20.0);
+                let c82: T = c50 * c79;
+                let c84: T = c64 * T::constant(20.0);
+                let c90: T = self.obs[0][1] - reference.track[0][1];
+                let c91: T = c52 * T::constant(20.0);
+                let c94: T = c52 * c91;
+                let c96: T = c70 * T::constant(20.0);
+                let c110: T = self.jac[1][2];
+                let c111: T = self.jac[1][3];
+                let c112: T = self.jac[1][4];
+                let c113: T = self.jac[1][5];
+                let c123: T = c51 + T::constant(0.1) * self.jac[1][0];
+                let c125: T = c53 + T::constant(0.1) * self.jac[1][1];
+                let c126: T = T::constant(0.1) * self.obs_jac[1][0];
+                let c127: T = c123 + c126;
+                let c128: T = c111 + c126;
+                let c136: T = T::constant(0.1) * self.obs_jac[1][1];
+                let c137: T = c125 + c136;
+                let c138: T = c113 + c136;
+                let c149: T = self.obs[1][0] - reference.track[1][0];
+                let c153: T = T::constant(20.0) * c127;
+                let c160: T = T::constant(20.0) * c110;
+                let c163: T = c50 * c160;
+                let c166: T = c110 * c160;
+                let c168: T = T::constant(20.0) * c128;
+                let c177: T = self.obs[1][1] - reference.track[1][1];
+                let c181: T = T::constant(20.0) * c137;
+                let c188: T = T::constant(20.0) * c112;
+                let c191: T = c52 * c188;
+                let c195: T = c112 * c188;
+                let c197: T = T::constant(20.0) * c138;
+                let c209: T = T::constant(0.1)
+                    * (self.obs[1][2] - reference.track[1][2]);
+                let c217: T = self.jac[2][2];
+                let c218: T = self.jac[2][3];
+                let c219: T = self.jac[2][4];
+                let c220: T = self.jac[2][5];
+                let c229: T = T::constant(0.1) * self.jac[2][0];
+                let c230: T = c123 + c229;
+                let c231: T = c111 + c229;
+                let c232: T = T::constant(0.1) * self.jac[2][1];
+                let c233: T = c125 + c232;
+                let c234: T = c113 + c232;
+                let c235: T = T::constant(0.1) * self.obs_jac[2][0];
+                let c236: T = c230 + c235;
+                let c237: T = c231 + c235;
+                let c238: T = c218 + c235;
+                let c249: T = T::constant(0.1) * self.obs_jac[2][1];
+                let c250: T = c233 + c249;
+                let c251: T = c234 + c249;
+                let c252: T = c220 + c249;
+                let c267: T = self.obs[2][0] - reference.track[2][0];
+                let c271: T = T::constant(20.0) * c236;
+                let c284: T = T::constant(20.0) * c237;
+                let c295: T = T::constant(20.0) * c217;
+                let c305: T = T::constant(20.0) * c238;
+                let c316: T = self.obs[2][1] - reference.track[2][1];
+                let c320: T = T::constant(20.0) * c250;
+                let c333: T = T::constant(20.0) * c251;
+                let c344: T = T::constant(20.0) * c219;
+                let c357: T = T::constant(20.0) * c252;
+                let c373: T = T::constant(0.1)
+                    * (self.obs[2][2] - reference.track[2][2]);
+                let c392: T = self.obs_jac[3][0];
+                let c393: T = self.obs_jac[3][1];
+                let c397: T = T::constant(0.1) * self.jac[3][0];
+                let c398: T = c230 + c397;
+                let c399: T = c231 + c397;
+                let c400: T = c217 + self.jac[3][2];
+                let c402: T = self.jac[3][3] + (c218 + c397);
+                let c403: T = T::constant(0.1) * self.jac[3][1];
+                let c404: T = c233 + c403;
+                let c405: T = c234 + c403;
+                let c406: T = c219 + self.jac[3][4];
+                let c408: T = self.jac[3][5] + (c220 + c403);
+                let c410: T = T::constant(0.1) * c392;
+                let c411: T = c398 + c410;
+                let c412: T = c399 + c410;
+                let c414: T = c402 + c392 * T::constant(0.2);
+                let c425: T = T::constant(0.1) * c393;
+                let c426: T = c404 + c425;
+                let c427: T = c405 + c425;
+                let c429: T = c408 + c393 * T::constant(0.2);
+                let c444: T = self.obs[3][0] - reference.track[3][0];
+                let c448: T = T::constant(20.0) * c411;
+                let c461: T = T::constant(20.0) * c412;
+                let c472: T = T::constant(20.0) * c400;
+                let c485: T = T::constant(20.0) * c414;
+                let c500: T = self.obs[3][1] - reference.track[3][1];
+                let c504: T = T::constant(20.0) * c426;
+                let c517: T = T::constant(20.0) * c427;
+                let c528: T = T::constant(20.0) * c406;
+                let c541: T = T::constant(20.0) * c429;
+                let c556: T = self.obs[3][2] - reference.track[3][2];
+                let c557: T = T::constant(0.1) * c556;
+                let c570: T = self.jac[4][0];
+                let c571: T = self.jac[4][1];
+                let c579: T = self.obs_jac[4][0];
+                let c580: T = self.obs_jac[4][1];
+                let c584: T = T::constant(0.1) * c570;
+                let c585: T = c398 + c584;
+                let c586: T = c399 + c584;
+                let c587: T = c400 + self.jac[4][2];
+                let c590: T = self.jac[4][3] + (c402 + T::constant(0.2) * c570);
+                let c591: T = T::constant(0.1) * c571;
+                let c592: T = c404 + c591;
+                let c593: T = c405 + c591;
+                let c594: T = c406 + self.jac[4][4];
+                let c597: T = self.jac[4][5] + (c408 + T::constant(0.2) * c571);
+                let c598: T = T::constant(0.1) * c579;
+                let c599: T = c585 + c598;
+                let c600: T = c586 + c598;
+                let c602: T = c590 + T::constant(0.30000000000000004) * c579;
+                let c613: T = T::constant(0.1) * c580;
+                let c614: T = c592 + c613;
+                let c615: T = c593 + c613;
+                let c617: T = c597 + T::constant(0.30000000000000004) * c580;
+                let c631: T = self.obs[4][0] - reference.track[4][0];
+                let c635: T = T::constant(20.0) * c599;
+                let c648: T = T::constant(20.0) * c600;
+                let c659: T = T::constant(20.0) * c587;
+                let c672: T = T::constant(20.0) * c602;
+                let c687: T = self.obs[4][1] - reference.track[4][1];
+                let c691: T = T::constant(20.0) * c614;
+                let c704: T = T::constant(20.0) * c615;
+                let c715: T = T::constant(20.0) * c594;
+                let c728: T = T::constant(20.0) * c617;
+                let c743: T = self.obs[4][2] - reference.track[4][2];
+                let c744: T = T::constant(0.1) * c743;
+                let c757: T = self.jac[5][0];
+                let c758: T = self.jac[5][1];
+                let c766: T = self.obs_jac[5][0];
+                let c767: T = self.obs_jac[5][1];
+                let c771: T = T::constant(0.1) * c757;
+                let c772: T = c585 + c771;
+                let c773: T = c586 + c771;
+                let c774: T = c587 + self.jac[5][2];
+                let c777: T = self.jac[5][3]
+                    + (c590 + T::constant(0.30000000000000004) * c757);
+                let c778: T = T::constant(0.1) * c758;
+                let c779: T = c592 + c778;
+                let c780: T = c593 + c778;
+                let c781: T = c594 + self.jac[5][4];
+                let c784: T = self.jac[5][5]
+                    + (c597 + T::constant(0.30000000000000004) * c758);
+                let c785: T = T::constant(0.1) * c766;
+                let c786: T = c772 + c785;
+                let c787: T = c773 + c785;
+                let c789: T = c777 + T::constant(0.4) * c766;
+                let c800: T = T::constant(0.1) * c767;
+                let c801: T = c779 + c800;
+                let c802: T = c780 + c800;
+                let c804: T = c784 + T::constant(0.4) * c767;
+                let c819: T = self.obs[5][0] - reference.track[5][0];
+                let c823: T = T::constant(20.0) * c786;
+                let c836: T = T::constant(20.0) * c787;
+                let c847: T = T::constant(20.0) * c774;
+                let c860: T = T::constant(20.0) * c789;
+                let c875: T = self.obs[5][1] - reference.track[5][1];
+                let c879: T = T::constant(20.0) * c801;
+                let c892: T = T::constant(20.0) * c802;
+                let c903: T = T::constant(20.0) * c781;
+                let c916: T = T::constant(20.0) * c804;
+                let c931: T = self.obs[5][2] - reference.track[5][2];
+                let c932: T = T::constant(0.1) * c931;
+                let c944: T = self.jac[6][0];
+                let c945: T = self.jac[6][1];
+                let c953: T = self.obs_jac[6][0];
+                let c954: T = self.obs_jac[6][1];
+                let c958: T = T::constant(0.1) * c944;
+                let c959: T = c772 + c958;
+                let c960: T = c773 + c958;
+                let c961: T = c774 + self.jac[6][2];
+                let c964: T = self.jac[6][3] + (c777 + T::constant(0.4) * c944);
+                let c965: T = T::constant(0.1) * c945;
+                let c966: T = c779 + c965;
+                let c967: T = c780 + c965;
+                let c968: T = c781 + self.jac[6][4];
+                let c971: T = self.jac[6][5] + (c784 + T::constant(0.4) * c945);
+                let c973: T = T::constant(0.1) * c953;
+                let c974: T = c959 + c973;
+                let c975: T = c960 + c973;
+                let c977: T = c964 + c953 * T::constant(0.5);
+                let c988: T = T::constant(0.1) * c954;
+                let c989: T = c966 + c988;
+                let c990: T = c967 + c988;
+                let c992: T = c971 + c954 * T::constant(0.5);
+                let c1007: T = self.obs[6][0] - reference.track[6][0];
+                let c1011: T = T::constant(20.0) * c974;
+                let c1024: T = T::constant(20.0) * c975;
+                let c1035: T = T::constant(20.0) * c961;
+                let c1048: T = T::constant(20.0) * c977;
+                let c1063: T = self.obs[6][1] - reference.track[6][1];
+                let c1067: T = T::constant(20.0) * c989;
+                let c1080: T = T::constant(20.0) * c990;
+                let c1091: T = T::constant(20.0) * c968;
+                let c1104: T = T::constant(20.0) * c992;
+                let c1119: T = self.obs[6][2] - reference.track[6][2];
+                let c1120: T = T::constant(0.1) * c1119;
+                let c1133: T = self.jac[7][0];
+                let c1134: T = self.jac[7][1];
+                let c1142: T = self.obs_jac[7][0];
+                let c1143: T = self.obs_jac[7][1];
+                let c1147: T = T::constant(0.1) * c1133;
+                let c1148: T = c959 + c1147;
+                let c1149: T = c960 + c1147;
+                let c1150: T = c961 + self.jac[7][2];
+                let c1153: T = self.jac[7][3] + (c964 + T::constant(0.5) * c1133);
+                let c1154: T = T::constant(0.1) * c1134;
+                let c1155: T = c966 + c1154;
+                let c1156: T = c967 + c1154;
+                let c1157: T = c968 + self.jac[7][4];
+                let c1160: T = self.jac[7][5] + (c971 + T::constant(0.5) * c1134);
+                let c1162: T = T::constant(0.1) * c1142;
+                let c1163: T = c1148 + c1162;
+                let c1164: T = c1149 + c1162;
+                let c1166: T = c1153 + c1142 * T::constant(0.6);
+                let c1177: T = T::constant(0.1) * c1143;
+                let c1178: T = c1155 + c1177;
+                let c1179: T = c1156 + c1177;
+                let c1181: T = c1160 + c1143 * T::constant(0.6);
+                let c1196: T = self.obs[7][0] - reference.track[7][0];
+                let c1200: T = T::constant(20.0) * c1163;
+                let c1213: T = T::constant(20.0) * c1164;
+                let c1224: T = T::constant(20.0) * c1150;
+                let c1237: T = T::constant(20.0) * c1166;
+                let c1252: T = self.obs[7][1] - reference.track[7][1];
+                let c1256: T = T::constant(20.0) * c1178;
+                let c1269: T = T::constant(20.0) * c1179;
+                let c1280: T = T::constant(20.0) * c1157;
+                let c1293: T = T::constant(20.0) * c1181;
+                let c1308: T = self.obs[7][2] - reference.track[7][2];
+                let c1309: T = T::constant(0.1) * c1308;
+                let c1322: T = self.jac[8][0];
+                let c1323: T = self.jac[8][1];
+                let c1331: T = self.obs_jac[8][0];
+                let c1332: T = self.obs_jac[8][1];
+                let c1336: T = T::constant(0.1) * c1322;
+                let c1337: T = c1148 + c1336;
+                let c1338: T = c1149 + c1336;
+                let c1339: T = c1150 + self.jac[8][2];
+                let c1342: T = self.jac[8][3] + (c1153 + T::constant(0.6) * c1322);
+                let c1343: T = T::constant(0.1) * c1323;
+                let c1344: T = c1155 + c1343;
+                let c1345: T = c1156 + c1343;
+                let c1346: T = c1157 + self.jac[8][4];
+                let c1349: T = self.jac[8][5] + (c1160 + T::constant(0.6) * c1323);
+                let c1351: T = T::constant(0.1) * c1331;
+                let c1352: T = c1337 + c1351;
+                let c1353: T = c1338 + c1351;
+                let c1355: T = c1342 + c1331 * T::constant(0.7);
+                let c1366: T = T::constant(0.1) * c1332;
+                let c1367: T = c1344 + c1366;
+                let c1368: T = c1345 + c1366;
+                let c1370: T = c1349 + c1332 * T::constant(0.7);
+                let c1385: T = self.obs[8][0] - reference.track[8][0];
+                let c1389: T = T::constant(20.0) * c1352;
+                let c1402: T = T::constant(20.0) * c1353;
+                let c1413: T = T::constant(20.0) * c1339;
+                let c1426: T = T::constant(20.0) * c1355;
+                let c1441: T = self.obs[8][1] - reference.track[8][1];
+                let c1445: T = T::constant(20.0) * c1367;
+                let c1458: T = T::constant(20.0) * c1368;
+                let c1469: T = T::constant(20.0) * c1346;
+                let c1482: T = T::constant(20.0) * c1370;
+                let c1497: T = self.obs[8][2] - reference.track[8][2];
+                let c1498: T = T::constant(0.1) * c1497;
+                let c1511: T = self.jac[9][0];
+                let c1512: T = self.jac[9][1];
+                let c1520: T = self.obs_jac[9][0];
+                let c1521: T = self.obs_jac[9][1];
+                let c1525: T = T::constant(0.1) * c1511;
+                let c1526: T = c1337 + c1525;
+                let c1527: T = c1338 + c1525;
+                let c1528: T = c1339 + self.jac[9][2];
+                let c1531: T = self.jac[9][3] + (c1342 + T::constant(0.7) * c1511);
+                let c1532: T = T::constant(0.1) * c1512;
+                let c1533: T = c1344 + c1532;
+                let c1534: T = c1345 + c1532;
+                let c1535: T = c1346 + self.jac[9][4];
+                let c1538: T = self.jac[9][5] + (c1349 + T::constant(0.7) * c1512);
+                let c1540: T = T::constant(0.1) * c1520;
+                let c1541: T = c1526 + c1540;
+                let c1542: T = c1527 + c1540;
+                let c1544: T = c1531 + c1520 * T::constant(0.7999999999999999);
+                let c1555: T = T::constant(0.1) * c1521;
+                let c1556: T = c1533 + c1555;
+                let c1557: T = c1534 + c1555;
+                let c1559: T = c1538 + c1521 * T::constant(0.7999999999999999);
+                let c1574: T = self.obs[9][0] - reference.track[9][0];
+                let c1578: T = T::constant(20.0) * c1541;
+                let c1591: T = T::constant(20.0) * c1542;
+                let c1602: T = T::constant(20.0) * c1528;
+                let c1615: T = T::constant(20.0) * c1544;
+                let c1630: T = self.obs[9][1] - reference.track[9][1];
+                let c1634: T = T::constant(20.0) * c1556;
+                let c1647: T = T::constant(20.0) * c1557;
+                let c1658: T = T::constant(20.0) * c1535;
+                let c1671: T = T::constant(20.0) * c1559;
+                let c1686: T = self.obs[9][2] - reference.track[9][2];
+                let c1687: T = T::constant(0.1) * c1686;
+                let c1700: T = self.jac[10][0];
+                let c1701: T = self.jac[10][1];
+                let c1709: T = self.obs_jac[10][0];
+                let c1710: T = self.obs_jac[10][1];
+                let c1714: T = T::constant(0.1) * c1700;
+                let c1715: T = c1526 + c1714;
+                let c1716: T = c1527 + c1714;
+                let c1717: T = c1528 + self.jac[10][2];
+                let c1720: T = self.jac[10][3]
+                    + (c1531 + T::constant(0.7999999999999999) * c1700);
+                let c1721: T = T::constant(0.1) * c1701;
+                let c1722: T = c1533 + c1721;
+                let c1723: T = c1534 + c1721;
+                let c1724: T = c1535 + self.jac[10][4];
+                let c1727: T = self.jac[10][5]
+                    + (c1538 + T::constant(0.7999999999999999) * c1701);
+                let c1729: T = T::constant(0.1) * c1709;
+                let c1730: T = c1715 + c1729;
+                let c1731: T = c1716 + c1729;
+                let c1733: T = c1720 + c1709 * T::constant(0.8999999999999999);
+                let c1744: T = T::constant(0.1) * c1710;
+                let c1745: T = c1722 + c1744;
+                let c1746: T = c1723 + c1744;
+                let c1748: T = c1727 + c1710 * T::constant(0.8999999999999999);
+                let c1763: T = self.obs[10][0] - reference.track[10][0];
+                let c1767: T = T::constant(20.0) * c1730;
+                let c1780: T = T::constant(20.0) * c1731;
+                let c1791: T = T::constant(20.0) * c1717;
+                let c1804: T = T::constant(20.0) * c1733;
+                let c1819: T = self.obs[10][1] - reference.track[10][1];
+                let c1823: T = T::constant(20.0) * c1745;
+                let c1836: T = T::constant(20.0) * c1746;
+                let c1847: T = T::constant(20.0) * c1724;
+                let c1860: T = T::constant(20.0) * c1748;
+                let c1875: T = self.obs[10][2] - reference.track[10][2];
+                let c1876: T = T::constant(0.1) * c1875;
+                let c1889: T = self.jac[11][0];
+                let c1890: T = self.jac[11][1];
+                let c1898: T = self.obs_jac[11][0];
+                let c1899: T = self.obs_jac[11][1];
+                let c1903: T = T::constant(0.1) * c1889;
+                let c1904: T = c1715 + c1903;
+                let c1905: T = c1716 + c1903;
+                let c1906: T = c1717 + self.jac[11][2];
+                let c1909: T = self.jac[11][3]
+                    + (c1720 + T::constant(0.8999999999999999) * c1889);
+                let c1910: T = T::constant(0.1) * c1890;
+                let c1911: T = c1722 + c1910;
+                let c1912: T = c1723 + c1910;
+                let c1913: T = c1724 + self.jac[11][4];
+                let c1916: T = self.jac[11][5]
+                    + (c1727 + T::constant(0.8999999999999999) * c1890);
+                let c1918: T = T::constant(0.1) * c1898;
+                let c1919: T = c1904 + c1918;
+                let c1920: T = c1905 + c1918;
+                let c1922: T = c1909 + c1898 * T::constant(0.9999999999999999);
+                let c1933: T = T::constant(0.1) * c1899;
+                let c1934: T = c1911 + c1933;
+                let c1935: T = c1912 + c1933;
+                let c1937: T = c1916 + c1899 * T::constant(0.9999999999999999);
+                let c1952: T = self.obs[11][0] - reference.track[11][0];
+                let c1956: T = T::constant(20.0) * c1919;
+                let c1969: T = T::constant(20.0) * c1920;
+                let c1980: T = T::constant(20.0) * c1906;
+                let c1993: T = T::constant(20.0) * c1922;
+                let c2008: T = self.obs[11][1] - reference.track[11][1];
+                let c2012: T = T::constant(20.0) * c1934;
+                let c2025: T = T::constant(20.0) * c1935;
+                let c2036: T = T::constant(20.0) * c1913;
+                let c2049: T = T::constant(20.0) * c1937;
+                let c2064: T = self.obs[11][2] - reference.track[11][2];
+                let c2065: T = T::constant(0.1) * c2064;
+                let c2078: T = self.jac[12][0];
+                let c2079: T = self.jac[12][1];
+                let c2087: T = self.obs_jac[12][0];
+                let c2088: T = self.obs_jac[12][1];
+                let c2092: T = T::constant(0.1) * c2078;
+                let c2093: T = c1904 + c2092;
+                let c2094: T = c1905 + c2092;
+                let c2095: T = c1906 + self.jac[12][2];
+                let c2098: T = self.jac[12][3]
+                    + (c1909 + T::constant(0.9999999999999999) * c2078);
+                let c2099: T = T::constant(0.1) * c2079;
+                let c2100: T = c1911 + c2099;
+                let c2101: T = c1912 + c2099;
+                let c2102: T = c1913 + self.jac[12][4];
+                let c2105: T = self.jac[12][5]
+                    + (c1916 + T::constant(0.9999999999999999) * c2079);
+                let c2107: T = T::constant(0.1) * c2087;
+                let c2108: T = c2093 + c2107;
+                let c2109: T = c2094 + c2107;
+                let c2111: T = c2098 + c2087 * T::constant(1.0999999999999999);
+                let c2122: T = T::constant(0.1) * c2088;
+                let c2123: T = c2100 + c2122;
+                let c2124: T = c2101 + c2122;
+                let c2126: T = c2105 + c2088 * T::constant(1.0999999999999999);
+                let c2141: T = self.obs[12][0] - reference.track[12][0];
+                let c2145: T = T::constant(20.0) * c2108;
+                let c2158: T = T::constant(20.0) * c2109;
+                let c2169: T = T::constant(20.0) * c2095;
+                let c2182: T = T::constant(20.0) * c2111;
+                let c2197: T = self.obs[12][1] - reference.track[12][1];
+                let c2201: T = T::constant(20.0) * c2123;
+                let c2214: T = T::constant(20.0) * c2124;
+                let c2225: T = T::constant(20.0) * c2102;
+                let c2238: T = T::constant(20.0) * c2126;
+                let c2253: T = self.obs[12][2] - reference.track[12][2];
+                let c2254: T = T::constant(0.1) * c2253;
+                let c2267: T = self.jac[13][0];
+                let c2268: T = self.jac[13][1];
+                let c2276: T = self.obs_jac[13][0];
+                let c2277: T = self.obs_jac[13][1];
+                let c2281: T = T::constant(0.1) * c2267;
+                let c2282: T = c2093 + c2281;
+                let c2283: T = c2094 + c2281;
+                let c2284: T = c2095 + self.jac[13][2];
+                let c2287: T = self.jac[13][3]
+                    + (c2098 + T::constant(1.0999999999999999) * c2267);
+                let c2288: T = T::constant(0.1) * c2268;
+                let c2289: T = c2100 + c2288;
+                let c2290: T = c2101 + c2288;
+                let c2291: T = c2102 + self.jac[13][4];
+                let c2294: T = self.jac[13][5]
+                    + (c2105 + T::constant(1.0999999999999999) * c2268);
+                let c2296: T = T::constant(0.1) * c2276;
+                let c2297: T = c2282 + c2296;
+                let c2298: T = c2283 + c2296;
+                let c2300: T = c2287 + c2276 * T::constant(1.2);
+                let c2311: T = T::constant(0.1) * c2277;
+                let c2312: T = c2289 + c2311;
+                let c2313: T = c2290 + c2311;
+                let c2315: T = c2294 + c2277 * T::constant(1.2);
+                let c2330: T = self.obs[13][0] - reference.track[13][0];
+                let c2334: T = T::constant(20.0) * c2297;
+                let c2347: T = T::constant(20.0) * c2298;
+                let c2358: T = T::constant(20.0) * c2284;
+                let c2371: T = T::constant(20.0) * c2300;
+                let c2386: T = self.obs[13][1] - reference.track[13][1];
+                let c2390: T = T::constant(20.0) * c2312;
+                let c2403: T = T::constant(20.0) * c2313;
+                let c2414: T = T::constant(20.0) * c2291;
+                let c2427: T = T::constant(20.0) * c2315;
+                let c2442: T = self.obs[13][2] - reference.track[13][2];
+                let c2443: T = T::constant(0.1) * c2442;
+                let c2456: T = self.jac[14][0];
+                let c2457: T = self.jac[14][1];
+                let c2465: T = self.obs_jac[14][0];
+                let c2466: T = self.obs_jac[14][1];
+                let c2470: T = T::constant(0.1) * c2456;
+                let c2473: T = c2284 + self.jac[14][2];
+                let c2477: T = T::constant(0.1) * c2457;
+                let c2480: T = c2291 + self.jac[14][4];
+                let c2485: T = T::constant(0.1) * c2465;
+                let c2486: T = c2282 + c2470 + c2485;
+                let c2487: T = c2283 + c2470 + c2485;
+                let c2489: T = self.jac[14][3] + (c2287 + T::constant(1.2) * c2456)
+                    + c2465 * T::constant(1.3);
+                let c2500: T = T::constant(0.1) * c2466;
+                let c2501: T = c2289 + c2477 + c2500;
+                let c2502: T = c2290 + c2477 + c2500;
+                let c2504: T = self.jac[14][5] + (c2294 + T::constant(1.2) * c2457)
+                    + c2466 * T::constant(1.3);
+                let c2519: T = self.obs[14][0] - reference.track[14][0];
+                let c2523: T = T::constant(20.0) * c2486;
+                let c2536: T = T::constant(20.0) * c2487;
+                let c2547: T = T::constant(20.0) * c2473;
+                let c2560: T = T::constant(20.0) * c2489;
+                let c2575: T = self.obs[14][1] - reference.track[14][1];
+                let c2577: T = c13 + uprev[0] * T::constant(-0.1) + c0 * T::constant(0.4)
+                    + c23 + c77 * c79 + c90 * c91 + c79 * c149 + c91 * c177 + c79 * c267
+                    + c91 * c316 + c79 * c444 + c91 * c500 + c79 * c631 + c91 * c687
+                    + c79 * c819 + c91 * c875 + c79 * c1007 + c91 * c1063 + c79 * c1196
+                    + c91 * c1252 + c79 * c1385 + c91 * c1441 + c79 * c1574 + c91 * c1630
+                    + c79 * c1763 + c91 * c1819 + c79 * c1952 + c91 * c2008 + c79 * c2141
+                    + c91 * c2197 + c79 * c2330 + c91 * c2386 + c79 * c2519
+                    + c91 * c2575;
+                let c2578: T = c94
+                    + (c82
+                        + (c94
+                            + (c82
+                                + (c94
+                                    + (c82
+                                        + (c94
+                                            + (c82
+                                                + (c94
+                                                    + (c82
+                                                        + (c94
+                                                            + (c82
+                                                                + (c94
+                                                                    + (c82
+                                                                        + (c94
+                                                                            + (c82
+                                                                                + (c94
+                                                                                    + (c82
+                                                                                        + (c94
+                                                                                            + (c82
+                                                                                                + (c94
+                                                                                                    + (c82
+                                                                                                        + (c94
+                                                                                                            + (c82
+                                                                                                                + (c94
+                                                                                                                    + (c82
+                                                                                                                        + (c94
+                                                                                                                            + (c82
+                                                                                                                                + (T::constant(0.4) + c82 + c94))))))))))))))))))))))))))));
+                let c2579: T = T::constant(20.0) * c2501;
+                let c2583: T = c50 * c84 + c52 * c96 + c50 * c153 + c52 * c181
+                    + c50 * c271 + c52 * c320 + c50 * c448 + c52 * c504 + c50 * c635
+                    + c52 * c691 + c50 * c823 + c52 * c879 + c50 * c1011 + c52 * c1067
+                    + c50 * c1200 + c52 * c1256 + c50 * c1389 + c52 * c1445 + c50 * c1578
+                    + c52 * c1634 + c50 * c1767 + c52 * c1823 + c50 * c1956 + c52 * c2012
+                    + c50 * c2145 + c52 * c2201 + c50 * c2334 + c52 * c2390 + c50 * c2523
+                    + c52 * c2579;
+                let c2587: T = c13 + c0 * T::constant(-0.1) + c2 * T::constant(0.4)
+                    + c4 * T::constant(-0.1) + c149 * c160 + c177 * c188 + c160 * c267
+                    + c188 * c316 + c160 * c444 + c188 * c500 + c160 * c631 + c188 * c687
+                    + c160 * c819 + c188 * c875 + c160 * c1007 + c188 * c1063
+                    + c160 * c1196 + c188 * c1252 + c160 * c1385 + c188 * c1441
+                    + c160 * c1574 + c188 * c1630 + c160 * c1763 + c188 * c1819
+                    + c160 * c1952 + c188 * c2008 + c160 * c2141 + c188 * c2197
+                    + c160 * c2330 + c188 * c2386 + c160 * c2519 + c188 * c2575;
+                let c2588: T = c191
+                    + (c163
+                        + (c191
+                            + (c163
+                                + (c191
+                                    + (c163
+                                        + (c191
+                                            + (c163
+                                                + (c191
+                                                    + (c163
+                                                        + (c191
+                                                            + (c163
+                                                                + (c191
+                                                                    + (c163
+                                                                        + (c191
+                                                                            + (c163
+                                                                                + (c191
+                                                                                    + (c163
+                                                                                        + (c191
+                                                                                            + (c163
+                                                                                                + (c191
+                                                                                                    + (c163
+                                                                                                        + (c191
+                                                                                                            + (c163
+                                                                                                                + (c191
+                                                                                                                    + (c163
+                                                                                                                        + (T::constant(-0.1) + c163
+                                                                                                                            + c191))))))))))))))))))))))))));
+                let c2590: T = c127 * c160 + c137 * c188 + c160 * c236 + c188 * c250
+                    + c160 * c411 + c188 * c426 + c160 * c599 + c188 * c614 + c160 * c786
+                    + c188 * c801 + c160 * c974 + c188 * c989 + c160 * c1163
+                    + c188 * c1178 + c160 * c1352 + c188 * c1367 + c160 * c1541
+                    + c188 * c1556 + c160 * c1730 + c188 * c1745 + c160 * c1919
+                    + c188 * c1934 + c160 * c2108 + c188 * c2123 + c160 * c2297
+                    + c188 * c2312 + c160 * c2486 + c188 * c2501;
+                let c2591: T = c195
+                    + (c166
+                        + (c195
+                            + (c166
+                                + (c195
+                                    + (c166
+                                        + (c195
+                                            + (c166
+                                                + (c195
+                                                    + (c166
+                                                        + (c195
+                                                            + (c166
+                                                                + (c195
+                                                                    + (c166
+                                                                        + (c195
+                                                                            + (c166
+                                                                                + (c195
+                                                                                    + (c166
+                                                                                        + (c195
+                                                                                            + (c166
+                                                                                                + (c195
+                                                                                                    + (c166
+                                                                                                        + (c195
+                                                                                                            + (c166
+                                                                                                                + (c195
+                                                                                                                    + (c166
+                                                                                                                        + (T::constant(0.4) + c166 + c195))))))))))))))))))))))))));
+                let c2592: T = T::constant(20.0) * c2502;
+                let c2596: T = c50 * c168 + c52 * c197 + c50 * c284 + c52 * c333
+                    + c50 * c461 + c52 * c517 + c50 * c648 + c52 * c704 + c50 * c836
+                    + c52 * c892 + c50 * c1024 + c52 * c1080 + c50 * c1213 + c52 * c1269
+                    + c50 * c1402 + c52 * c1458 + c50 * c1591 + c52 * c1647 + c50 * c1780
+                    + c52 * c1836 + c50 * c1969 + c52 * c2025 + c50 * c2158 + c52 * c2214
+                    + c50 * c2347 + c52 * c2403 + c50 * c2536 + c52 * c2592;
+                let c2600: T = c110 * c168 + c112 * c197 + c110 * c284 + c112 * c333
+                    + c110 * c461 + c112 * c517 + c110 * c648 + c112 * c704 + c110 * c836
+                    + c112 * c892 + c110 * c1024 + c112 * c1080 + c110 * c1213
+                    + c112 * c1269 + c110 * c1402 + c112 * c1458 + c110 * c1591
+                    + c112 * c1647 + c110 * c1780 + c112 * c1836 + c110 * c1969
+                    + c112 * c2025 + c110 * c2158 + c112 * c2214 + c110 * c2347
+                    + c112 * c2403 + c110 * c2536 + c112 * c2592;
+                let c2603: T = T::constant(20.0) * c2480;
+                let c2605: T = c13 + c23 + c4 * T::constant(0.30000000000000004)
+                    + c267 * c295 + c316 * c344 + c444 * c472 + c500 * c528 + c631 * c659
+                    + c687 * c715 + c819 * c847 + c875 * c903 + c1007 * c1035
+                    + c1063 * c1091 + c1196 * c1224 + c1252 * c1280 + c1385 * c1413
+                    + c1441 * c1469 + c1574 * c1602 + c1630 * c1658 + c1763 * c1791
+                    + c1819 * c1847 + c1952 * c1980 + c2008 * c2036 + c2141 * c2169
+                    + c2197 * c2225 + c2330 * c2358 + c2386 * c2414 + c2519 * c2547
+                    + c2575 * c2603;
+                let c2607: T = c50 * c295 + c52 * c344 + c50 * c472 + c52 * c528
+                    + c50 * c659 + c52 * c715 + c50 * c847 + c52 * c903 + c50 * c1035
+                    + c52 * c1091 + c50 * c1224 + c52 * c1280 + c50 * c1413 + c52 * c1469
+                    + c50 * c1602 + c52 * c1658 + c50 * c1791 + c52 * c1847 + c50 * c1980
+                    + c52 * c2036 + c50 * c2169 + c52 * c2225 + c50 * c2358 + c52 * c2414
+                    + c50 * c2547 + c52 * c2603;
+                let c2609: T = c236 * c295 + c250 * c344 + c411 * c472 + c426 * c528
+                    + c599 * c659 + c614 * c715 + c786 * c847 + c801 * c903
+                    + c974 * c1035 + c989 * c1091 + c1163 * c1224 + c1178 * c1280
+                    + c1352 * c1413 + c1367 * c1469 + c1541 * c1602 + c1556 * c1658
+                    + c1730 * c1791 + c1745 * c1847 + c1919 * c1980 + c1934 * c2036
+                    + c2108 * c2169 + c2123 * c2225 + c2297 * c2358 + c2312 * c2414
+                    + c2486 * c2547 + c2501 * c2603;
+                let c2611: T = T::constant(-0.1) + c110 * c295 + c112 * c344
+                    + c110 * c472 + c112 * c528 + c110 * c659 + c112 * c715 + c110 * c847
+                    + c112 * c903 + c110 * c1035 + c112 * c1091 + c110 * c1224
+                    + c112 * c1280 + c110 * c1413 + c112 * c1469 + c110 * c1602
+                    + c112 * c1658 + c110 * c1791 + c112 * c1847 + c110 * c1980
+                    + c112 * c2036 + c110 * c2169 + c112 * c2225 + c110 * c2358
+                    + c112 * c2414 + c110 * c2547 + c112 * c2603;
+                let c2613: T = c237 * c295 + c251 * c344 + c412 * c472 + c427 * c528
+                    + c600 * c659 + c615 * c715 + c787 * c847 + c802 * c903
+                    + c975 * c1035 + c990 * c1091 + c1164 * c1224 + c1179 * c1280
+                    + c1353 * c1413 + c1368 * c1469 + c1542 * c1602 + c1557 * c1658
+                    + c1731 * c1791 + c1746 * c1847 + c1920 * c1980 + c1935 * c2036
+                    + c2109 * c2169 + c2124 * c2225 + c2298 * c2358 + c2313 * c2414
+                    + c2487 * c2547 + c2502 * c2603;
+                let c2615: T = T::constant(0.30000000000000004) + c217 * c295
+                    + c219 * c344 + c400 * c472 + c406 * c528 + c587 * c659 + c594 * c715
+                    + c774 * c847 + c781 * c903 + c961 * c1035 + c968 * c1091
+                    + c1150 * c1224 + c1157 * c1280 + c1339 * c1413 + c1346 * c1469
+                    + c1528 * c1602 + c1535 * c1658 + c1717 * c1791 + c1724 * c1847
+                    + c1906 * c1980 + c1913 * c2036 + c2095 * c2169 + c2102 * c2225
+                    + c2284 * c2358 + c2291 * c2414 + c2473 * c2547 + c2480 * c2603;
+                let c2616: T = T::constant(20.0) * c2504;
+                let c2620: T = c50 * c305 + c52 * c357 + c50 * c485 + c52 * c541
+                    + c50 * c672 + c52 * c728 + c50 * c860 + c52 * c916 + c50 * c1048
+                    + c52 * c1104 + c50 * c1237 + c52 * c1293 + c50 * c1426 + c52 * c1482
+                    + c50 * c1615 + c52 * c1671 + c50 * c1804 + c52 * c1860 + c50 * c1993
+                    + c52 * c2049 + c50 * c2182 + c52 * c2238 + c50 * c2371 + c52 * c2427
+                    + c50 * c2560 + c52 * c2616;
+                let c2624: T = c110 * c305 + c112 * c357 + c110 * c485 + c112 * c541
+                    + c110 * c672 + c112 * c728 + c110 * c860 + c112 * c916
+                    + c110 * c1048 + c112 * c1104 + c110 * c1237 + c112 * c1293
+                    + c110 * c1426 + c112 * c1482 + c110 * c1615 + c112 * c1671
+                    + c110 * c1804 + c112 * c1860 + c110 * c1993 + c112 * c2049
+                    + c110 * c2182 + c112 * c2238 + c110 * c2371 + c112 * c2427
+                    + c110 * c2560 + c112 * c2616;
+                let c2628: T = c217 * c305 + c219 * c357 + c400 * c485 + c406 * c541
+                    + c587 * c672 + c594 * c728 + c774 * c860 + c781 * c916
+                    + c961 * c1048 + c968 * c1104 + c1150 * c1237 + c1157 * c1293
+                    + c1339 * c1426 + c1346 * c1482 + c1528 * c1615 + c1535 * c1671
+                    + c1717 * c1804 + c1724 * c1860 + c1906 * c1993 + c1913 * c2049
+                    + c2095 * c2182 + c2102 * c2238 + c2284 * c2371 + c2291 * c2427
+                    + c2473 * c2560 + c2480 * c2616;
+                let c2631: T = self.obs[14][2] - reference.track[14][2];
+                let c2632: T = T::constant(0.1) * c2631;
+                let c2633: T = c17 + uprev[1] * T::constant(-0.1) + c1 * T::constant(0.4)
+                    + c27 + c77 * c84 + c90 * c96
+                    + T::constant(0.1) * (self.obs[0][2] - reference.track[0][2])
+                    + c149 * c153 + c177 * c181 + c209 + c267 * c271 + c316 * c320 + c373
+                    + c444 * c448 + c500 * c504 + c557 + c631 * c635 + c687 * c691 + c744
+                    + c819 * c823 + c875 * c879 + c932 + c1007 * c1011 + c1063 * c1067
+                    + c1120 + c1196 * c1200 + c1252 * c1256 + c1309 + c1385 * c1389
+                    + c1441 * c1445 + c1498 + c1574 * c1578 + c1630 * c1634 + c1687
+                    + c1763 * c1767 + c1819 * c1823 + c1876 + c1952 * c1956
+                    + c2008 * c2012 + c2065 + c2141 * c2145 + c2197 * c2201 + c2254
+                    + c2330 * c2334 + c2386 * c2390 + c2443 + c2519 * c2523
+                    + c2575 * c2579 + c2632;
+                let c2634: T = T::constant(0.010000000000000002)
+                    + (T::constant(0.010000000000000002)
+                        + (T::constant(0.010000000000000002)
+                            + (T::constant(0.010000000000000002)
+                                + (T::constant(0.010000000000000002)
+                                    + (T::constant(0.010000000000000002)
+                                        + (T::constant(0.010000000000000002)
+                                            + (T::constant(0.010000000000000002)
+                                                + (T::constant(0.010000000000000002)
+                                                    + (T::constant(0.010000000000000002)
+                                                        + (T::constant(0.010000000000000002)
+                                                            + (T::constant(0.010000000000000002)
+                                                                + (T::constant(0.010000000000000002)
+                                                                    + (T::constant(0.010000000000000002)
+                                                                        + (T::constant(0.4) + c64 * c84 + c70 * c96
+                                                                            + T::constant(0.010000000000000002) + c127 * c153
+                                                                            + c137 * c181) + c236 * c271 + c250 * c320) + c411 * c448
+                                                                    + c426 * c504) + c599 * c635 + c614 * c691) + c786 * c823
+                                                            + c801 * c879) + c974 * c1011 + c989 * c1067)
+                                                    + c1163 * c1200 + c1178 * c1256) + c1352 * c1389
+                                                + c1367 * c1445) + c1541 * c1578 + c1556 * c1634)
+                                        + c1730 * c1767 + c1745 * c1823) + c1919 * c1956
+                                    + c1934 * c2012) + c2108 * c2145 + c2123 * c2201)
+                            + c2297 * c2334 + c2312 * c2390) + c2486 * c2523
+                        + c2501 * c2579);
+                let c2635: T = c17 + c1 * T::constant(-0.1) + c3 * T::constant(0.4)
+                    + c5 * T::constant(-0.1) + c149 * c168 + c177 * c197 + c209
+                    + c267 * c284 + c316 * c333 + c373 + c444 * c461 + c500 * c517 + c557
+                    + c631 * c648 + c687 * c704 + c744 + c819 * c836 + c875 * c892 + c932
+                    + c1007 * c1024 + c1063 * c1080 + c1120 + c1196 * c1213
+                    + c1252 * c1269 + c1309 + c1385 * c1402 + c1441 * c1458 + c1498
+                    + c1574 * c1591 + c1630 * c1647 + c1687 + c1763 * c1780
+                    + c1819 * c1836 + c1876 + c1952 * c1969 + c2008 * c2025 + c2065
+                    + c2141 * c2158 + c2197 * c2214 + c2254 + c2330 * c2347
+                    + c2386 * c2403 + c2443 + c2519 * c2536 + c2575 * c2592 + c2632;
+                let c2636: T = T::constant(0.010000000000000002)
+                    + (T::constant(0.010000000000000002)
+                        + (T::constant(0.010000000000000002)
+                            + (T::constant(0.010000000000000002)
+                                + (T::constant(0.010000000000000002)
+                                    + (T::constant(0.010000000000000002)
+                                        + (T::constant(0.010000000000000002)
+                                            + (T::constant(0.010000000000000002)
+                                                + (T::constant(0.010000000000000002)
+                                                    + (T::constant(0.010000000000000002)
+                                                        + (T::constant(0.010000000000000002)
+                                                            + (T::constant(0.010000000000000002)
+                                                                + (T::constant(0.010000000000000002)
+                                                                    + (T::constant(0.010000000000000002)
+                                                                        + (T::constant(-0.1) + c127 * c168 + c137 * c197)
+                                                                        + c236 * c284 + c250 * c333) + c411 * c461 + c426 * c517)
+                                                                + c599 * c648 + c614 * c704) + c786 * c836 + c801 * c892)
+                                                        + c974 * c1024 + c989 * c1080) + c1163 * c1213
+                                                    + c1178 * c1269) + c1352 * c1402 + c1367 * c1458)
+                                            + c1541 * c1591 + c1556 * c1647) + c1730 * c1780
+                                        + c1745 * c1836) + c1919 * c1969 + c1934 * c2025)
+                                + c2108 * c2158 + c2123 * c2214) + c2297 * c2347
+                            + c2312 * c2403) + c2486 * c2536 + c2501 * c2592);
+                let c2637: T = T::constant(0.010000000000000002)
+                    + (T::constant(0.010000000000000002)
+                        + (T::constant(0.010000000000000002)
+                            + (T::constant(0.010000000000000002)
+                                + (T::constant(0.010000000000000002)
+                                    + (T::constant(0.010000000000000002)
+                                        + (T::constant(0.010000000000000002)
+                                            + (T::constant(0.010000000000000002)
+                                                + (T::constant(0.010000000000000002)
+                                                    + (T::constant(0.010000000000000002)
+                                                        + (T::constant(0.010000000000000002)
+                                                            + (T::constant(0.010000000000000002)
+                                                                + (T::constant(0.010000000000000002)
+                                                                    + (T::constant(0.010000000000000002)
+                                                                        + (T::constant(0.4) + c128 * c168 + c138 * c197)
+                                                                        + c237 * c284 + c251 * c333) + c412 * c461 + c427 * c517)
+                                                                + c600 * c648 + c615 * c704) + c787 * c836 + c802 * c892)
+                                                        + c975 * c1024 + c990 * c1080) + c1164 * c1213
+                                                    + c1179 * c1269) + c1353 * c1402 + c1368 * c1458)
+                                            + c1542 * c1591 + c1557 * c1647) + c1731 * c1780
+                                        + c1746 * c1836) + c1920 * c1969 + c1935 * c2025)
+                                + c2109 * c2158 + c2124 * c2214) + c2298 * c2347
+                            + c2313 * c2403) + c2487 * c2536 + c2502 * c2592);
+                let c2639: T = c17 + c27 + c5 * T::constant(0.30000000000000004)
+                    + c267 * c305 + c316 * c357 + c373 + c444 * c485 + c500 * c541
+                    + T::constant(0.2) * c556 + c631 * c672 + c687 * c728
+                    + T::constant(0.30000000000000004) * c743 + c819 * c860 + c875 * c916
+                    + T::constant(0.4) * c931 + c1007 * c1048 + c1063 * c1104
+                    + T::constant(0.5) * c1119 + c1196 * c1237 + c1252 * c1293
+                    + T::constant(0.6) * c1308 + c1385 * c1426 + c1441 * c1482
+                    + T::constant(0.7) * c1497 + c1574 * c1615 + c1630 * c1671
+                    + T::constant(0.7999999999999999) * c1686 + c1763 * c1804
+                    + c1819 * c1860 + T::constant(0.8999999999999999) * c1875
+                    + c1952 * c1993 + c2008 * c2049
+                    + T::constant(0.9999999999999999) * c2064 + c2141 * c2182
+                    + c2197 * c2238 + T::constant(1.0999999999999999) * c2253
+                    + c2330 * c2371 + c2386 * c2427 + T::constant(1.2) * c2442
+                    + c2519 * c2560 + c2575 * c2616 + T::constant(1.3) * c2631;
+                let c2641: T = T::constant(0.04000000000000001)
+                    + (T::constant(0.010000000000000002) + (c236 * c305 + c250 * c357)
+                        + c411 * c485 + c426 * c541 + T::constant(0.020000000000000004)
+                        + c599 * c672 + c614 * c728 + T::constant(0.030000000000000006)
+                        + c786 * c860 + c801 * c916) + c974 * c1048 + c989 * c1104
+                    + T::constant(0.05) + c1163 * c1237 + c1178 * c1293
+                    + T::constant(0.06) + c1352 * c1426 + c1367 * c1482
+                    + T::constant(0.06999999999999999) + c1541 * c1615 + c1556 * c1671
+                    + T::constant(0.08) + c1730 * c1804 + c1745 * c1860
+                    + T::constant(0.09) + c1919 * c1993 + c1934 * c2049
+                    + T::constant(0.09999999999999999) + c2108 * c2182 + c2123 * c2238
+                    + T::constant(0.10999999999999999) + c2297 * c2371 + c2312 * c2427
+                    + T::constant(0.12) + c2486 * c2560 + c2501 * c2616
+                    + T::constant(0.13);
+                let c2642: T = T::constant(0.04000000000000001)
+                    + (T::constant(0.010000000000000002)
+                        + (T::constant(-0.1) + c237 * c305 + c251 * c357) + c412 * c485
+                        + c427 * c541 + T::constant(0.020000000000000004) + c600 * c672
+                        + c615 * c728 + T::constant(0.030000000000000006) + c787 * c860
+                        + c802 * c916) + c975 * c1048 + c990 * c1104 + T::constant(0.05)
+                    + c1164 * c1237 + c1179 * c1293 + T::constant(0.06) + c1353 * c1426
+                    + c1368 * c1482 + T::constant(0.06999999999999999) + c1542 * c1615
+                    + c1557 * c1671 + T::constant(0.08) + c1731 * c1804 + c1746 * c1860
+                    + T::constant(0.09) + c1920 * c1993 + c1935 * c2049
+                    + T::constant(0.09999999999999999) + c2109 * c2182 + c2124 * c2238
+                    + T::constant(0.10999999999999999) + c2298 * c2371 + c2313 * c2427
+                    + T::constant(0.12) + c2487 * c2560 + c2502 * c2616
+                    + T::constant(0.13);
+                let c2644: T = T::constant(0.010000000000000002)
+                    + (T::constant(0.30000000000000004) + c238 * c305 + c252 * c357)
+                    + c414 * c485 + c429 * c541 + T::constant(0.04000000000000001)
+                    + c602 * c672 + c617 * c728 + T::constant(0.09000000000000002)
+                    + c789 * c860 + c804 * c916 + T::constant(0.16000000000000003)
+                    + c977 * c1048 + c992 * c1104 + T::constant(0.25) + c1166 * c1237
+                    + c1181 * c1293 + T::constant(0.36) + c1355 * c1426 + c1370 * c1482
+                    + T::constant(0.48999999999999994) + c1544 * c1615 + c1559 * c1671
+                    + T::constant(0.6399999999999999) + c1733 * c1804 + c1748 * c1860
+                    + T::constant(0.8099999999999998) + c1922 * c1993 + c1937 * c2049
+                    + T::constant(0.9999999999999998) + c2111 * c2182 + c2126 * c2238
+                    + T::constant(1.2099999999999997) + c2300 * c2371 + c2315 * c2427
+                    + T::constant(1.44) + c2489 * c2560 + c2504 * c2616
+                    + T::constant(1.6900000000000002);
+                qp.h[0][0] = c2578;
+                qp.h[1][0] = c2583;
+                qp.h[0][1] = c2583;
+                qp.h[1][1] = c2634;
+                qp.h[2][0] = c2588;
+                qp.h[0][2] = c2588;
+                qp.h[2][1] = c2590;
+                qp.h[1][2] = c2590;
+                qp.h[2][2] = c2591;
+                qp.h[3][0] = c2596;
+                qp.h[0][3] = c2596;
+                qp.h[3][1] = c2636;
+                qp.h[1][3] = c2636;
+                qp.h[3][2] = c2600;
+                qp.h[2][3] = c2600;
+                qp.h[3][3] = c2637;
+                qp.h[4][0] = c2607;
+                qp.h[0][4] = c2607;
+                qp.h[4][1] = c2609;
+                qp.h[1][4] = c2609;
+                qp.h[4][2] = c2611;
+                qp.h[2][4] = c2611;
+                qp.h[4][3] = c2613;
+                qp.h[3][4] = c2613;
+                qp.h[4][4] = c2615;
+                qp.h[5][0] = c2620;
+                qp.h[0][5] = c2620;
+                qp.h[5][1] = c2641;
+                qp.h[1][5] = c2641;
+                qp.h[5][2] = c2624;
+                qp.h[2][5] = c2624;
+                qp.h[5][3] = c2642;
+                qp.h[3][5] = c2642;
+                qp.h[5][4] = c2628;
+                qp.h[4][5] = c2628;
+                qp.h[5][5] = c2644;
+                qp.g[0] = c2577;
+                qp.g[1] = c2633;
+                qp.g[2] = c2587;
+                qp.g[3] = c2635;
+                qp.g[4] = c2605;
+                qp.g[5] = c2639;
+            }
+        }
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+            reference: &UnicycleReference<T>,
+            params: &UnicycleParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 2usize] = [T::constant(0.0), T::constant(-1.5)];
+            let hi: [T; 2usize] = [T::constant(1.0), T::constant(1.5)];
+            for j in 0..3usize {
+                for i in 0..2usize {
+                    qp.lb[j * 2usize + i] = lo[i];
+                    qp.ub[j * 2usize + i] = hi[i];
+                }
+            }
+        }
+        fn increment_limits(params: &UnicycleParams<T>) -> [(T, T); 2usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 2usize], [T; 2usize]) = (
+                [
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                ],
+                [
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                ],
             );
-            self.jac[k] = jac;
-            let (obs, obs_jac) = Unicycle::observe(&next, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(10.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(10.0) * e * e;
-            let e = obs[2usize] - reference.track[k][2usize];
-            cost += T::constant(0.5) * e * e;
-            finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
-                & finite(&obs_jac);
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            self.xbar[k + 1] = next;
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
         }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
-        let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
-        for k in (0..15usize).rev() {
-            let obs = &self.obs[k];
-            let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
-            dy[0usize] += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
-            dy[1usize] += T::constant(20.0) * (obs[1usize] - reference.track[k][1usize]);
-            dy[2usize] += T::constant(1.0) * (obs[2usize] - reference.track[k][2usize]);
-            let c: [[T; 3usize]; 3usize] = [
-                [T::constant(1.0), T::constant(0.0), self.obs_jac[k][0usize]],
-                [T::constant(0.0), T::constant(1.0), self.obs_jac[k][1usize]],
-                [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
-            ];
-            for o in 0..3usize {
-                for i in 0..3usize {
-                    lambda[i] += dy[o] * c[o][i];
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 2usize]; 3usize],
+            state: &UnicycleState<T>,
+            reference: &UnicycleReference<T>,
+            params: &UnicycleParams<T>,
+        ) -> Result<(T, [[T; 2usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..15usize {
+                let (next, jac) = Unicycle::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(2usize)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = Unicycle::observe(&next, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[2usize] - reference.track[k][2usize];
+                cost += T::constant(0.5) * e * e;
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            for k in (0..15usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+                dy[0usize]
+                    += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += T::constant(20.0) * (obs[1usize] - reference.track[k][1usize]);
+                dy[2usize]
+                    += T::constant(1.0) * (obs[2usize] - reference.track[k][2usize]);
+                let c: [[T; 3usize]; 3usize] = [
+                    [T::constant(1.0), T::constant(0.0), self.obs_jac[k][0usize]],
+                    [T::constant(0.0), T::constant(1.0), self.obs_jac[k][1usize]],
+                    [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
+                ];
+                for o in 0..3usize {
+                    for i in 0..3usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                let b: [[T; 2usize]; 3usize] = [
+                    [self.jac[k][2usize], self.jac[k][3usize]],
+                    [self.jac[k][4usize], self.jac[k][5usize]],
+                    [T::constant(0.0), T::constant(0.1)],
+                ];
+                let m = k.min(2usize);
+                for i in 0..2usize {
+                    for r in 0..3usize {
+                        grad[m * 2usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 3usize]; 3usize] = [
+                    [T::constant(1.0), T::constant(0.0), self.jac[k][0usize]],
+                    [T::constant(0.0), T::constant(1.0), self.jac[k][1usize]],
+                    [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..3usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 2usize + 0usize]
+                    += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.1) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.1) * (moves[j][0usize] - previous);
                 }
             }
-            let b: [[T; 2usize]; 3usize] = [
-                [self.jac[k][2usize], self.jac[k][3usize]],
-                [self.jac[k][4usize], self.jac[k][5usize]],
-                [T::constant(0.0), T::constant(0.1)],
-            ];
-            let m = k.min(2usize);
-            for i in 0..2usize {
-                for r in 0..3usize {
-                    grad[m * 2usize + i] += b[r][i] * lambda[r];
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 2usize + 1usize]
+                    += T::constant(0.2) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.1) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.1) * (moves[j][1usize] - previous);
                 }
             }
-            let a: [[T; 3usize]; 3usize] = [
-                [T::constant(1.0), T::constant(0.0), self.jac[k][0usize]],
-                [T::constant(0.0), T::constant(1.0), self.jac[k][1usize]],
-                [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
-            ];
-            lambda = ::core::array::from_fn(|i| {
-                let mut s = <T as ::mpc_runtime::Real>::ZERO;
-                for r in 0..3usize {
-                    s += a[r][i] * lambda[r];
-                }
-                s
-            });
-        }
-        for j in 0..3usize {
-            let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            grad[j * 2usize + 0usize]
-                += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
-                    + T::constant(0.1) * (moves[j][0usize] - previous);
-            if j > 0 {
-                grad[(j - 1) * 2usize + 0usize]
-                    -= T::constant(0.1) * (moves[j][0usize] - previous);
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
             }
-        }
-        for j in 0..3usize {
-            let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            grad[j * 2usize + 1usize]
-                += T::constant(0.2) * (moves[j][1usize] - uref[1usize])
-                    + T::constant(0.1) * (moves[j][1usize] - previous);
-            if j > 0 {
-                grad[(j - 1) * 2usize + 1usize]
-                    -= T::constant(0.1) * (moves[j][1usize] - previous);
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
             }
-        }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
-        }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
-        }
-        if !finite(&grad) {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        Ok((
-            cost,
-            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i])),
-        ))
-    }
-    #[inline(always)]
-    fn predict(
-        moves: &[[T; 2usize]; 3usize],
-        state: &UnicycleState<T>,
-        reference: &UnicycleReference<T>,
-        params: &UnicycleParams<T>,
-    ) -> (T, [[T; 3usize]; 15usize]) {
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut x = state.to_array();
-        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
-        for k in 0..15usize {
-            x = Unicycle::step(&x, &moves[k.min(2usize)], &p);
-            states[k] = x;
-            let obs = Unicycle::observed(&x, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(10.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(10.0) * e * e;
-            let e = obs[2usize] - reference.track[k][2usize];
-            cost += T::constant(0.5) * e * e;
-        }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
-        }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
-        }
-        (cost, states)
-    }
-    fn states(&self) -> [[T; 3usize]; 15usize] {
-        ::core::array::from_fn(|k| self.xbar[k + 1])
-    }
-}
-impl Unicycle {
-    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-    pub fn new() -> Self {
-        Self::default()
-    }
-    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing), counted in the macro (a penalty over an array for
-    /// one entry).
-    pub const GENERATED_OPERATIONS: usize = 4442usize;
-    /// Arithmetic operations of one adjoint gradient with the objective (the
-    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
-    pub const GRADIENT_OPERATIONS: usize = 3183usize;
-    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
-    pub const OBJECTIVE_OPERATIONS: usize = 1176usize;
-    /// Whether the condensing code is unrolled over the stages (else a loop).
-    pub const UNROLLED: bool = true;
-}
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for Unicycle<T> {
-    fn default() -> Self {
-        Self {
-            solver: ::mpc_runtime::__private::Solver::new(UnicycleKernels::default()),
-        }
-    }
-}
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
-    /// Forgets the previous solution: the next solve starts cold, from zero moves.
-    pub fn reset(&mut self) {
-        self.solver.reset();
-    }
-    /// The moves of the last successful solve.
-    pub fn moves(&self) -> [UnicycleInput<T>; 3usize] {
-        self.solver.moves().map(UnicycleInput::from_array)
-    }
-    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
-    pub fn start_moves(&self) -> [UnicycleInput<T>; 3usize] {
-        self.solver.start_moves().map(UnicycleInput::from_array)
-    }
-    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
-    pub fn set_moves(&mut self, moves: &[UnicycleInput<T>; 3usize]) {
-        self.solver.set_start(moves.map(|m| m.to_array()));
-    }
-    /// The QP of the last linearisation (the tests compare it with the witness's); after
-    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
-    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize> {
-        self.solver.qp()
-    }
-    /// The QP a solve would build at `moves`: the model linearised and condensed along
-    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
-    /// at the iterate before its answer when it stopped on the gradient alone).
-    /// Changes the linearisation, not the moves or the warm start.
-    pub fn qp_at(
-        &mut self,
-        state: &UnicycleState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &UnicycleReference<T>,
-        params: &UnicycleParams<T>,
-    ) -> Result<
-        &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
-        ::mpc_runtime::mpc::SolveError,
-    > {
-        self.solver.qp_at(moves, state, reference, params)
-    }
-    /// The objective of `moves` from `state`: the cost of the declared problem with
-    /// the model simulated, the soft bounds' slacks at their smallest (the
-    /// violations), and the penalties summed over their arrays' entries.
-    pub fn objective(
-        state: &UnicycleState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &UnicycleReference<T>,
-        params: &UnicycleParams<T>,
-    ) -> T {
-        <UnicycleKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            2usize,
-            3usize,
-            6usize,
-            0usize,
-        >>::predict(moves, state, reference, params)
-            .0
-    }
-    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
-    /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack), by the adjoint: one pass simulating `moves` with
-    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
-    /// gradient back. Overwrites the controller's linearisation (not its moves).
-    pub fn objective_gradient(
-        &mut self,
-        state: &UnicycleState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &UnicycleReference<T>,
-        params: &UnicycleParams<T>,
-    ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
-        <UnicycleKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            2usize,
-            3usize,
-            6usize,
-            0usize,
-        >>::check(state, reference, params)?;
-        let (_, grad) = <UnicycleKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            2usize,
-            3usize,
-            6usize,
-            0usize,
-        >>::value_and_gradient(
-            &mut self.solver.kernels,
-            moves,
-            state,
-            reference,
-            params,
-        )?;
-        let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
-        flat.copy_from_slice(grad.as_flattened());
-        Ok(flat)
-    }
-    ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    pub fn solve(
-        &mut self,
-        state: &UnicycleState<T>,
-        reference: &UnicycleReference<T>,
-        params: &UnicycleParams<T>,
-    ) -> Result<UnicycleStep<T>, ::mpc_runtime::mpc::SolveError> {
-        self.solver
-            .solve_once(::mpc_runtime::mpc::WarmStart::Shift, state, reference, params)
-            .map(::mpc_runtime::__private::step)
-    }
-}
-#[allow(clippy::identity_op)]
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ::mpc_runtime::mpc::Controller<T>
-for Unicycle<T> {
-    fn solve_flat(
-        &mut self,
-        a: &::mpc_runtime::mpc::Arguments<'_, T>,
-        decision: &mut [T],
-    ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
-        let lengths = [
-            (a.state.len(), 3usize),
-            (a.track.len(), 45usize),
-            (a.input_reference.len(), 2usize),
-            (a.previous_input.len(), 2usize),
-            (a.params.len(), 0usize),
-            (decision.len(), 6usize),
-        ];
-        if lengths.iter().any(|(got, want)| got != want) {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        let reference = UnicycleReference {
-            track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
-                a.track[k * 3usize + c]
-            })),
-            input: UnicycleInput::from_array(
-                ::core::array::from_fn(|i| a.input_reference[i]),
-            ),
-            previous_input: UnicycleInput::from_array(
-                ::core::array::from_fn(|i| a.previous_input[i]),
-            ),
-        };
-        let state = UnicycleState::from_array(::core::array::from_fn(|i| a.state[i]));
-        let params = UnicycleParams::from_scalars(
-            ::core::array::from_fn(|i| a.params[i]),
-        );
-        if !a.arrays.is_empty() {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        let step = self.solve(&state, &reference, &params)?;
-        for (j, m) in step.moves.iter().enumerate() {
-            for (i, v) in m.to_array().iter().enumerate() {
-                decision[j * 2usize + i] = *v;
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
             }
-        }
-        for (s, v) in step.slacks.iter().enumerate() {
-            decision[6usize + s] = *v;
-        }
-        Ok(::mpc_runtime::mpc::Outcome {
-            status: step.status,
-            iterations: step.iterations,
-            qp_iterations: step.qp_iterations,
-            kkt_residual: step.kkt_residual,
-            objective: step.objective,
-            step_length: step.step_length,
-        })
-    }
-    fn set_moves_flat(
-        &mut self,
-        moves: &[T],
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
-        if moves.len() != 6usize {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        self.solver
-            .set_start(
+            Ok((
+                cost,
                 ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
-                    moves[j * 2usize + i]
+                    grad[j * 2usize + i]
                 })),
+            ))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 2usize]; 3usize],
+            state: &UnicycleState<T>,
+            reference: &UnicycleReference<T>,
+            params: &UnicycleParams<T>,
+        ) -> (T, [[T; 3usize]; 15usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
+            for k in 0..15usize {
+                x = Unicycle::step(&x, &moves[k.min(2usize)], &p);
+                states[k] = x;
+                let obs = Unicycle::observed(&x, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[2usize] - reference.track[k][2usize];
+                cost += T::constant(0.5) * e * e;
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            (cost, states)
+        }
+        fn states(&self) -> [[T; 3usize]; 15usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl Unicycle {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 4442usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 3183usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 1176usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = true;
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for Unicycle<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private::Solver::new(UnicycleKernels::default()),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [UnicycleInput<T>; 3usize] {
+            self.solver.moves().map(UnicycleInput::from_array)
+        }
+        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        pub fn start_moves(&self) -> [UnicycleInput<T>; 3usize] {
+            self.solver.start_moves().map(UnicycleInput::from_array)
+        }
+        ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+        pub fn set_moves(&mut self, moves: &[UnicycleInput<T>; 3usize]) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &UnicycleState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &UnicycleReference<T>,
+            params: &UnicycleParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &UnicycleState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &UnicycleReference<T>,
+            params: &UnicycleParams<T>,
+        ) -> T {
+            <UnicycleKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                6usize,
+                0usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &UnicycleState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &UnicycleReference<T>,
+            params: &UnicycleParams<T>,
+        ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
+            <UnicycleKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                6usize,
+                0usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <UnicycleKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                6usize,
+                0usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &UnicycleState<T>,
+            reference: &UnicycleReference<T>,
+            params: &UnicycleParams<T>,
+        ) -> Result<UnicycleStep<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_once(
+                    ::mpc_runtime::mpc::WarmStart::Shift,
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for Unicycle<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 3usize),
+                (a.track.len(), 45usize),
+                (a.input_reference.len(), 2usize),
+                (a.previous_input.len(), 2usize),
+                (a.params.len(), 0usize),
+                (decision.len(), 6usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = UnicycleReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 3usize + c]
+                })),
+                input: UnicycleInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: UnicycleInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = UnicycleState::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
             );
-        Ok(())
+            let params = UnicycleParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 2usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[6usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 6usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 2usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn reset(&mut self) {
+            Unicycle::reset(self)
+        }
     }
-    fn reset(&mut self) {
-        Unicycle::reset(self)
-    }
-}
+};
 
 /// A unicycle steered by its speed and turn rate.
 ///
@@ -1813,97 +1841,26 @@ pub struct UnicycleLooped<T = f64> {
 ///The states of [`UnicycleLooped`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct UnicycleLoopedState<S = f64> {
-    #[allow(missing_docs)]
+    ///State `x`.
     pub x: S,
-    #[allow(missing_docs)]
+    ///State `y`.
     pub y: S,
-    #[allow(missing_docs)]
+    ///State `theta`.
     pub theta: S,
-}
-impl<S: Copy> UnicycleLoopedState<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 3usize] {
-        [self.x, self.y, self.theta]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 3usize]) -> Self {
-        Self {
-            x: values[0usize],
-            y: values[1usize],
-            theta: values[2usize],
-        }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize> for UnicycleLoopedState<S> {
-    fn to_array(&self) -> [S; 3usize] {
-        UnicycleLoopedState::to_array(self)
-    }
-    fn from_array(values: [S; 3usize]) -> Self {
-        UnicycleLoopedState::from_array(values)
-    }
 }
 ///The inputs of [`UnicycleLooped`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct UnicycleLoopedInput<S = f64> {
-    #[allow(missing_docs)]
+    ///Input `v`.
     pub v: S,
-    #[allow(missing_docs)]
+    ///Input `w`.
     pub w: S,
-}
-impl<S: Copy> UnicycleLoopedInput<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 2usize] {
-        [self.v, self.w]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 2usize]) -> Self {
-        Self {
-            v: values[0usize],
-            w: values[1usize],
-        }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for UnicycleLoopedInput<S> {
-    fn to_array(&self) -> [S; 2usize] {
-        UnicycleLoopedInput::to_array(self)
-    }
-    fn from_array(values: [S; 2usize]) -> Self {
-        UnicycleLoopedInput::from_array(values)
-    }
 }
 ///The run-time parameters of [`UnicycleLooped`], given at each solve.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct UnicycleLoopedParams<S = f64> {
     #[doc(hidden)]
     pub _scalar: ::core::marker::PhantomData<S>,
-}
-impl<S: Copy + Default> Default for UnicycleLoopedParams<S> {
-    fn default() -> Self {
-        Self {
-            _scalar: ::core::marker::PhantomData,
-        }
-    }
-}
-impl<S: Copy> UnicycleLoopedParams<S> {
-    /// The scalar parameters in declaration order.
-    pub fn scalars(&self) -> [S; 0usize] {
-        []
-    }
-}
-impl<S: Copy + Default> UnicycleLoopedParams<S> {
-    /// Parameters with these scalars (in declaration order) and empty arrays.
-    #[allow(unused_variables)]
-    pub fn from_scalars(values: [S; 0usize]) -> Self {
-        Self { ..Default::default() }
-    }
-}
-impl<S: ::mpc_runtime::Real> UnicycleLoopedParams<S> {
-    /// Whether every scalar and every entry in use is finite.
-    pub fn is_finite(&self) -> bool {
-        self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
-    }
 }
 ///What [`UnicycleLooped`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..15`), over the columns `[px, py, theta]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -1915,24 +1872,6 @@ pub struct UnicycleLoopedReference<S = f64> {
     /// The input applied before this step: the increments' starting point.
     pub previous_input: UnicycleLoopedInput<S>,
 }
-impl<S: Copy + Default> Default for UnicycleLoopedReference<S> {
-    fn default() -> Self {
-        Self {
-            track: [[S::default(); 3usize]; 15usize],
-            input: Default::default(),
-            previous_input: Default::default(),
-        }
-    }
-}
-impl<S: Copy + Default> UnicycleLoopedReference<S> {
-    /// The same reference row at every stage.
-    pub fn constant(row: [S; 3usize]) -> Self {
-        Self {
-            track: [row; 15usize],
-            ..Default::default()
-        }
-    }
-}
 ///The answer of [`UnicycleLooped::solve`].
 pub type UnicycleLoopedStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
@@ -1941,269 +1880,6 @@ pub type UnicycleLoopedStep<T = f64> = ::mpc_runtime::mpc::Step<
     3usize,
     0usize,
 >;
-impl UnicycleLooped {
-    /// Number of states.
-    pub const STATES: usize = 3usize;
-    /// Number of inputs.
-    pub const INPUTS: usize = 2usize;
-    /// Number of scalar run-time parameters.
-    pub const PARAMS: usize = 0usize;
-    /// Prediction horizon `Np`.
-    pub const HORIZON: usize = 15usize;
-    /// Control moves `Nc` (the last one held to `Np`).
-    pub const MOVES: usize = 3usize;
-    /// Columns of the reference window.
-    pub const REFERENCE: usize = 3usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 2usize;
-    /// Slack variables (one per soft bound, side and stage).
-    pub const SLACKS: usize = 0usize;
-    /// Variables of the condensed QP: the moves, then the slacks.
-    pub const QP_VARIABLES: usize = 6usize;
-    /// General rows of the condensed QP: the soft rows, then the increment rows.
-    pub const QP_ROWS: usize = 0usize;
-    ///The declared continuous dynamics: `x' = f(x, u, p)`.
-    #[allow(unused_variables, clippy::all)]
-    pub fn dynamics<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        u: &[S; 2usize],
-        p: &[S; 0usize],
-    ) -> [S; 3usize] {
-        let t2: S = x[2];
-        let t3: S = u[0];
-        let t4: S = u[1];
-        let t6: S = t3 * ::mpc_runtime::Scalar::cos(t2);
-        let t8: S = t3 * ::mpc_runtime::Scalar::sin(t2);
-        [t6, t8, t4]
-    }
-    /// The discrete model over one sample: the declared dynamics, discretised.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn step<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        u: &[S; 2usize],
-        p: &[S; 0usize],
-    ) -> [S; 3usize] {
-        let t2: S = x[2];
-        let t3: S = u[0];
-        let t4: S = u[1];
-        let t14: S = t4 * S::constant(0.025);
-        let t15: S = t2 + t14;
-        let t17: S = t3 * ::mpc_runtime::Scalar::cos(t15);
-        let t19: S = t3 * ::mpc_runtime::Scalar::sin(t15);
-        let t29: S = t4 * S::constant(0.05);
-        let t30: S = t2 + t29;
-        let t53: S = S::constant(0.008333333333333333)
-            * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
-        let t54: S = t2 + t53;
-        let t63: S = t14 + t54;
-        let t65: S = t3 * ::mpc_runtime::Scalar::cos(t63);
-        let t67: S = t3 * ::mpc_runtime::Scalar::sin(t63);
-        let t76: S = t29 + t54;
-        let t86: S = x[0]
-            + (t3 * ::mpc_runtime::Scalar::cos(t30)
-                + (t3 * ::mpc_runtime::Scalar::cos(t2) + (t17 + t17) * S::constant(2.0)))
-                * S::constant(0.008333333333333333)
-            + S::constant(0.008333333333333333)
-                * (t3 * ::mpc_runtime::Scalar::cos(t76)
-                    + (t3 * ::mpc_runtime::Scalar::cos(t54)
-                        + S::constant(2.0) * (t65 + t65)));
-        let t92: S = x[1]
-            + S::constant(0.008333333333333333)
-                * (t3 * ::mpc_runtime::Scalar::sin(t30)
-                    + (t3 * ::mpc_runtime::Scalar::sin(t2)
-                        + S::constant(2.0) * (t19 + t19)))
-            + S::constant(0.008333333333333333)
-                * (t3 * ::mpc_runtime::Scalar::sin(t76)
-                    + (t3 * ::mpc_runtime::Scalar::sin(t54)
-                        + S::constant(2.0) * (t67 + t67)));
-        let t93: S = t53 + t54;
-        [t86, t92, t93]
-    }
-    /// The declared outputs.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn outputs<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        p: &[S; 0usize],
-    ) -> [S; 2usize] {
-        let t2: S = x[2];
-        let t96: S = x[0] + ::mpc_runtime::Scalar::cos(t2) * S::constant(0.2);
-        let t98: S = x[1] + ::mpc_runtime::Scalar::sin(t2) * S::constant(0.2);
-        [t96, t98]
-    }
-    ///The step and its Jacobian's 6 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn linearize<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        u: &[S; 2usize],
-        p: &[S; 0usize],
-    ) -> ([S; 3usize], [S; 6usize]) {
-        let t2: S = x[2];
-        let t3: S = u[0];
-        let t4: S = u[1];
-        let t5: S = ::mpc_runtime::Scalar::cos(t2);
-        let t7: S = ::mpc_runtime::Scalar::sin(t2);
-        let t14: S = t4 * S::constant(0.025);
-        let t15: S = t2 + t14;
-        let t16: S = ::mpc_runtime::Scalar::cos(t15);
-        let t17: S = t3 * t16;
-        let t18: S = ::mpc_runtime::Scalar::sin(t15);
-        let t19: S = t3 * t18;
-        let t29: S = t4 * S::constant(0.05);
-        let t30: S = t2 + t29;
-        let t31: S = ::mpc_runtime::Scalar::cos(t30);
-        let t33: S = ::mpc_runtime::Scalar::sin(t30);
-        let t41: S = (t3 * t31 + (t3 * t5 + (t17 + t17) * S::constant(2.0)))
-            * S::constant(0.008333333333333333);
-        let t53: S = S::constant(0.008333333333333333)
-            * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
-        let t54: S = t2 + t53;
-        let t55: S = ::mpc_runtime::Scalar::cos(t54);
-        let t57: S = ::mpc_runtime::Scalar::sin(t54);
-        let t63: S = t14 + t54;
-        let t64: S = ::mpc_runtime::Scalar::cos(t63);
-        let t65: S = t3 * t64;
-        let t66: S = ::mpc_runtime::Scalar::sin(t63);
-        let t67: S = t3 * t66;
-        let t76: S = t29 + t54;
-        let t77: S = ::mpc_runtime::Scalar::cos(t76);
-        let t79: S = ::mpc_runtime::Scalar::sin(t76);
-        let t85: S = S::constant(0.008333333333333333)
-            * (t3 * t77 + (t3 * t55 + S::constant(2.0) * (t65 + t65)));
-        let t86: S = x[0] + t41 + t85;
-        let t92: S = x[1]
-            + S::constant(0.008333333333333333)
-                * (t3 * t33 + (t3 * t7 + S::constant(2.0) * (t19 + t19)))
-            + S::constant(0.008333333333333333)
-                * (t3 * t79 + (t3 * t57 + S::constant(2.0) * (t67 + t67)));
-        let t93: S = t53 + t54;
-        let t104: S = -t18;
-        let t105: S = t3 * t104;
-        let t108: S = -t33;
-        let t115: S = -t57;
-        let t120: S = -t66;
-        let t121: S = t3 * t120;
-        let t128: S = -t79;
-        let t135: S = S::constant(0.008333333333333333)
-            * (t3 * t108 + (t3 * -t7 + S::constant(2.0) * (t105 + t105)))
-            + S::constant(0.008333333333333333)
-                * (t3 * t128 + (t3 * t115 + S::constant(2.0) * (t121 + t121)));
-        let t136: S = t41 + t85;
-        let t170: S = S::constant(0.008333333333333333)
-            * (t31 + (t5 + S::constant(2.0) * (t16 + t16)))
-            + S::constant(0.008333333333333333)
-                * (t77 + (t55 + S::constant(2.0) * (t64 + t64)));
-        let t176: S = S::constant(0.008333333333333333)
-            * (t33 + (t7 + S::constant(2.0) * (t18 + t18)))
-            + S::constant(0.008333333333333333)
-                * (t79 + (t57 + S::constant(2.0) * (t66 + t66)));
-        let t178: S = t3 * (S::constant(0.025) * t104);
-        let t179: S = t3 * (S::constant(0.025) * t16);
-        let t209: S = t3 * (t120 * S::constant(0.07500000000000001));
-        let t211: S = t3 * (t64 * S::constant(0.07500000000000001));
-        let t230: S = S::constant(0.008333333333333333)
-            * (t3 * (S::constant(0.05) * t108) + S::constant(2.0) * (t178 + t178))
-            + S::constant(0.008333333333333333)
-                * (t3 * (t128 * S::constant(0.1))
-                    + (t3 * (S::constant(0.05) * t115)
-                        + S::constant(2.0) * (t209 + t209)));
-        let t236: S = S::constant(0.008333333333333333)
-            * (t3 * (S::constant(0.05) * t31) + S::constant(2.0) * (t179 + t179))
-            + S::constant(0.008333333333333333)
-                * (t3 * (t77 * S::constant(0.1))
-                    + (t3 * (S::constant(0.05) * t55)
-                        + S::constant(2.0) * (t211 + t211)));
-        ([t86, t92, t93], [t135, t136, t170, t230, t176, t236])
-    }
-    ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn observe<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        p: &[S; 0usize],
-    ) -> ([S; 3usize], [S; 2usize]) {
-        let t2: S = x[2];
-        let t7: S = ::mpc_runtime::Scalar::sin(t2);
-        let t95: S = ::mpc_runtime::Scalar::cos(t2) * S::constant(0.2);
-        let t96: S = x[0] + t95;
-        let t98: S = x[1] + t7 * S::constant(0.2);
-        let t237: S = S::constant(0.2) * -t7;
-        ([t96, t98, t2], [t237, t95])
-    }
-    /// The observed quantities alone (what the objective needs).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn observed<S: ::mpc_runtime::Scalar>(
-        x: &[S; 3usize],
-        p: &[S; 0usize],
-    ) -> [S; 3usize] {
-        let t2: S = x[2];
-        let t96: S = x[0] + ::mpc_runtime::Scalar::cos(t2) * S::constant(0.2);
-        let t98: S = x[1] + ::mpc_runtime::Scalar::sin(t2) * S::constant(0.2);
-        [t96, t98, t2]
-    }
-}
-impl<T> ::mpc_runtime::mpc::Model for UnicycleLooped<T> {
-    const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
-        name: "UnicycleLooped",
-        states: &["x", "y", "theta"],
-        inputs: &["v", "w"],
-        params: &[],
-        outputs: &["px", "py"],
-        prediction: 15usize,
-        control: 3usize,
-        reference: &[
-            ::mpc_runtime::mpc::Quantity::Output(0usize),
-            ::mpc_runtime::mpc::Quantity::Output(1usize),
-            ::mpc_runtime::mpc::Quantity::State(2usize),
-        ],
-        track: &[
-            (::mpc_runtime::mpc::Quantity::Output(0usize), 10f64),
-            (::mpc_runtime::mpc::Quantity::Output(1usize), 10f64),
-            (::mpc_runtime::mpc::Quantity::State(2usize), 0.5f64),
-        ],
-        terminal: &[],
-        input_weight: &[0.1f64, 0.1f64],
-        input_rate_weight: &[0.05f64, 0.05f64],
-        bounds: &[
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
-                lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
-                upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
-                soft: None,
-            },
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
-                lower: ::mpc_runtime::mpc::Limit::Constant(-1.5f64),
-                upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
-                soft: None,
-            },
-        ],
-        penalties: &[],
-        arrays: &[],
-        mode: ::mpc_runtime::mpc::Mode::Ltv,
-        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
-    };
-    fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
-        let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
-        let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
-        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-        next.copy_from_slice(&UnicycleLooped::step(&x, &u, &p));
-    }
-    fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
-        let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-        y.copy_from_slice(&UnicycleLooped::outputs(&x, &p));
-    }
-    #[allow(unused_variables)]
-    fn penalty<S: ::mpc_runtime::Scalar>(j: usize, x: &[S], p: &[S], entry: &[S]) -> S {
-        let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-        panic!("{} has no penalty {j}", "UnicycleLooped")
-    }
-}
 ///The kernels of [`UnicycleLooped`]'s problem and their workspace.
 #[derive(Clone, Debug)]
 struct UnicycleLoopedKernels<T> {
@@ -2215,317 +1891,522 @@ struct UnicycleLoopedKernels<T> {
     hsum: [[T; 6usize]; 6usize],
     gsum: [T; 6usize],
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-for UnicycleLoopedKernels<T> {
-    fn default() -> Self {
-        Self {
-            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
-            jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
-            obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-            sens: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 3usize],
-            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
-            gsum: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
-        }
-    }
-}
 #[allow(clippy::all, unused_variables, unused_mut)]
-impl<
-    T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-> ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 6usize, 0usize>
-for UnicycleLoopedKernels<T> {
-    type State = UnicycleLoopedState<T>;
-    type Reference = UnicycleLoopedReference<T>;
-    type Params = UnicycleLoopedParams<T>;
-    type States = [[T; 3usize]; 15usize];
-    const LINEARIZATION_OPERATIONS: usize = UnicycleLooped::GENERATED_OPERATIONS;
-    const GRADIENT_OPERATIONS: usize = UnicycleLooped::GRADIENT_OPERATIONS;
-    const OBJECTIVE_OPERATIONS: usize = UnicycleLooped::OBJECTIVE_OPERATIONS;
-    fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>) {}
-    fn check(
-        state: &UnicycleLoopedState<T>,
-        reference: &UnicycleLoopedReference<T>,
-        params: &UnicycleLoopedParams<T>,
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
-        use ::mpc_runtime::mpc::{Argument, SolveError};
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
-        if !finite(&state.to_array()) {
-            return Err(SolveError::NonFinite(Argument::State));
+const _: () = {
+    impl<S: Copy> UnicycleLoopedState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 3usize] {
+            [self.x, self.y, self.theta]
         }
-        if !reference.track.iter().all(|r| finite(r))
-            || !finite(&reference.input.to_array())
-        {
-            return Err(SolveError::NonFinite(Argument::Reference));
-        }
-        if !finite(&reference.previous_input.to_array()) {
-            return Err(SolveError::NonFinite(Argument::PreviousInput));
-        }
-        if !params.is_finite() {
-            return Err(SolveError::NonFinite(Argument::Params));
-        }
-        Ok(())
-    }
-    #[inline(always)]
-    fn linearize(
-        &mut self,
-        moves: &[[T; 2usize]; 3usize],
-        state: &UnicycleLoopedState<T>,
-        reference: &UnicycleLoopedReference<T>,
-        params: &UnicycleLoopedParams<T>,
-    ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
-        };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..15usize {
-            let u = moves[k.min(2usize)];
-            let (next, jac) = UnicycleLooped::linearize(&self.xbar[k], &u, &p);
-            finite_model = finite_model & finite(&jac);
-            self.jac[k] = jac;
-            let (obs, obs_jac) = UnicycleLooped::observe(&next, &p);
-            finite_model = finite_model & finite(&next) & finite(&obs)
-                & finite(&obs_jac);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(10.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(10.0) * e * e;
-            let e = obs[2usize] - reference.track[k][2usize];
-            cost += T::constant(0.5) * e * e;
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            self.xbar[k + 1] = next;
-        }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
-        }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
-        }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        Ok(cost)
-    }
-    #[inline(always)]
-    fn condense(
-        &mut self,
-        qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &UnicycleLoopedReference<T>,
-    ) {
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        {
-            let c0: T = moves[0][0];
-            let c1: T = moves[0][1];
-            let c2: T = moves[1][0];
-            let c3: T = moves[1][1];
-            let c4: T = moves[2][0];
-            let c5: T = moves[2][1];
-            let c13: T = uref[0] * T::constant(-0.2);
-            let c17: T = uref[1] * T::constant(-0.2);
-            let c23: T = c2 * T::constant(-0.1);
-            let c24: T = c13 + uprev[0] * T::constant(-0.1) + c0 * T::constant(0.4)
-                + c23;
-            let c27: T = c3 * T::constant(-0.1);
-            let c28: T = c17 + uprev[1] * T::constant(-0.1) + c1 * T::constant(0.4)
-                + c27;
-            let c34: T = c13 + c0 * T::constant(-0.1) + c2 * T::constant(0.4)
-                + c4 * T::constant(-0.1);
-            let c40: T = c17 + c1 * T::constant(-0.1) + c3 * T::constant(0.4)
-                + c5 * T::constant(-0.1);
-            let c43: T = c13 + c23 + c4 * T::constant(0.30000000000000004);
-            let c46: T = c17 + c27 + c5 * T::constant(0.30000000000000004);
-            self.gsum[0usize] = c24;
-            self.gsum[1usize] = c28;
-            self.gsum[2usize] = c34;
-            self.gsum[3usize] = c40;
-            self.gsum[4usize] = c43;
-            self.gsum[5usize] = c46;
-        }
-        self.hsum[0usize][0usize] = T::constant(0.4);
-        self.hsum[1usize][0usize] = T::constant(0.0);
-        self.hsum[1usize][1usize] = T::constant(0.4);
-        self.hsum[2usize][0usize] = T::constant(-0.1);
-        self.hsum[2usize][1usize] = T::constant(0.0);
-        self.hsum[2usize][2usize] = T::constant(0.4);
-        self.hsum[3usize][0usize] = T::constant(0.0);
-        self.hsum[3usize][1usize] = T::constant(-0.1);
-        self.hsum[3usize][2usize] = T::constant(0.0);
-        self.hsum[3usize][3usize] = T::constant(0.4);
-        self.hsum[4usize][0usize] = T::constant(0.0);
-        self.hsum[4usize][1usize] = T::constant(0.0);
-        self.hsum[4usize][2usize] = T::constant(-0.1);
-        self.hsum[4usize][3usize] = T::constant(0.0);
-        self.hsum[4usize][4usize] = T::constant(0.30000000000000004);
-        self.hsum[5usize][0usize] = T::constant(0.0);
-        self.hsum[5usize][1usize] = T::constant(0.0);
-        self.hsum[5usize][2usize] = T::constant(0.0);
-        self.hsum[5usize][3usize] = T::constant(-0.1);
-        self.hsum[5usize][4usize] = T::constant(0.0);
-        self.hsum[5usize][5usize] = T::constant(0.30000000000000004);
-        self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 3usize];
-        for k in 0..14usize {
-            {
-                let c19: T = self.sens[2][0];
-                let c20: T = self.sens[2][1];
-                let c21: T = self.sens[2][2];
-                let c22: T = self.sens[2][3];
-                let c23: T = self.sens[2][4];
-                let c24: T = self.sens[2][5];
-                let c52: T = if k.min(2) == 0 {
-                    <T as ::mpc_runtime::Real>::ONE
-                } else {
-                    <T as ::mpc_runtime::Real>::ZERO
-                };
-                let c53: T = if k.min(2) == 1 {
-                    <T as ::mpc_runtime::Real>::ONE
-                } else {
-                    <T as ::mpc_runtime::Real>::ZERO
-                };
-                let c54: T = if k.min(2) == 2 {
-                    <T as ::mpc_runtime::Real>::ONE
-                } else {
-                    <T as ::mpc_runtime::Real>::ZERO
-                };
-                let c56: T = self.jac[k][0];
-                let c57: T = self.jac[k][1];
-                let c58: T = self.jac[k][2];
-                let c59: T = self.jac[k][3];
-                let c60: T = self.jac[k][4];
-                let c61: T = self.jac[k][5];
-                let c66: T = self.obs_jac[k][0];
-                let c67: T = self.obs_jac[k][1];
-                let c74: T = self.sens[0][0] + c19 * c56 + c52 * c58;
-                let c78: T = self.sens[0][1] + c20 * c56 + c52 * c59;
-                let c82: T = self.sens[0][2] + c21 * c56 + c53 * c58;
-                let c86: T = self.sens[0][3] + c22 * c56 + c53 * c59;
-                let c90: T = self.sens[0][4] + c23 * c56 + c54 * c58;
-                let c94: T = self.sens[0][5] + c24 * c56 + c54 * c59;
-                let c98: T = self.sens[1][0] + c19 * c57 + c52 * c60;
-                let c102: T = self.sens[1][1] + c20 * c57 + c52 * c61;
-                let c106: T = self.sens[1][2] + c21 * c57 + c53 * c60;
-                let c110: T = self.sens[1][3] + c22 * c57 + c53 * c61;
-                let c114: T = self.sens[1][4] + c23 * c57 + c54 * c60;
-                let c118: T = self.sens[1][5] + c24 * c57 + c54 * c61;
-                let c120: T = c20 + c52 * T::constant(0.1);
-                let c122: T = c22 + c53 * T::constant(0.1);
-                let c124: T = c24 + c54 * T::constant(0.1);
-                let c126: T = c74 + c19 * c66;
-                let c128: T = c78 + c66 * c120;
-                let c130: T = c82 + c21 * c66;
-                let c132: T = c86 + c66 * c122;
-                let c134: T = c90 + c23 * c66;
-                let c136: T = c94 + c66 * c124;
-                let c150: T = c98 + c19 * c67;
-                let c152: T = c102 + c67 * c120;
-                let c154: T = c106 + c21 * c67;
-                let c156: T = c110 + c67 * c122;
-                let c158: T = c114 + c23 * c67;
-                let c160: T = c118 + c67 * c124;
-                let c185: T = self.obs[k][0] - reference.track[k][0];
-                let c187: T = c126 * T::constant(20.0);
-                let c192: T = c128 * T::constant(20.0);
-                let c199: T = c130 * T::constant(20.0);
-                let c208: T = c132 * T::constant(20.0);
-                let c219: T = c134 * T::constant(20.0);
-                let c232: T = c136 * T::constant(20.0);
-                let c247: T = self.obs[k][1] - reference.track[k][1];
-                let c248: T = c150 * T::constant(20.0);
-                let c253: T = c152 * T::constant(20.0);
-                let c260: T = c154 * T::constant(20.0);
-                let c269: T = c156 * T::constant(20.0);
-                let c280: T = c158 * T::constant(20.0);
-                let c293: T = c160 * T::constant(20.0);
-                let c308: T = self.obs[k][2] - reference.track[k][2];
-                let c310: T = self.gsum[0] + c185 * c187 + c247 * c248 + c19 * c308;
-                let c312: T = self.hsum[0][0] + c126 * c187 + c150 * c248 + c19 * c19;
-                let c314: T = self.gsum[1] + c185 * c192 + c247 * c253 + c120 * c308;
-                let c316: T = self.hsum[1][0] + c126 * c192 + c150 * c253 + c19 * c120;
-                let c318: T = self.hsum[1][1] + c128 * c192 + c152 * c253 + c120 * c120;
-                let c320: T = self.gsum[2] + c185 * c199 + c247 * c260 + c21 * c308;
-                let c322: T = self.hsum[2][0] + c126 * c199 + c150 * c260 + c19 * c21;
-                let c324: T = self.hsum[2][1] + c128 * c199 + c152 * c260 + c21 * c120;
-                let c326: T = self.hsum[2][2] + c130 * c199 + c154 * c260 + c21 * c21;
-                let c328: T = self.gsum[3] + c185 * c208 + c247 * c269 + c122 * c308;
-                let c330: T = self.hsum[3][0] + c126 * c208 + c150 * c269 + c19 * c122;
-                let c332: T = self.hsum[3][1] + c128 * c208 + c152 * c269 + c120 * c122;
-                let c334: T = self.hsum[3][2] + c130 * c208 + c154 * c269 + c21 * c122;
-                let c336: T = self.hsum[3][3] + c132 * c208 + c156 * c269 + c122 * c122;
-                let c338: T = self.gsum[4] + c185 * c219 + c247 * c280 + c23 * c308;
-                let c340: T = self.hsum[4][0] + c126 * c219 + c150 * c280 + c19 * c23;
-                let c342: T = self.hsum[4][1] + c128 * c219 + c152 * c280 + c23 * c120;
-                let c344: T = self.hsum[4][2] + c130 * c219 + c154 * c280 + c21 * c23;
-                let c346: T = self.hsum[4][3] + c132 * c219 + c156 * c280 + c23 * c122;
-                let c348: T = self.hsum[4][4] + c134 * c219 + c158 * c280 + c23 * c23;
-                let c350: T = self.gsum[5] + c185 * c232 + c247 * c293 + c124 * c308;
-                let c352: T = self.hsum[5][0] + c126 * c232 + c150 * c293 + c19 * c124;
-                let c354: T = self.hsum[5][1] + c128 * c232 + c152 * c293 + c120 * c124;
-                let c356: T = self.hsum[5][2] + c130 * c232 + c154 * c293 + c21 * c124;
-                let c358: T = self.hsum[5][3] + c132 * c232 + c156 * c293 + c122 * c124;
-                let c360: T = self.hsum[5][4] + c134 * c232 + c158 * c293 + c23 * c124;
-                let c362: T = self.hsum[5][5] + c136 * c232 + c160 * c293 + c124 * c124;
-                self.sens[0usize][0usize] = c74;
-                self.sens[0usize][1usize] = c78;
-                self.sens[0usize][2usize] = c82;
-                self.sens[0usize][3usize] = c86;
-                self.sens[0usize][4usize] = c90;
-                self.sens[0usize][5usize] = c94;
-                self.sens[1usize][0usize] = c98;
-                self.sens[1usize][1usize] = c102;
-                self.sens[1usize][2usize] = c106;
-                self.sens[1usize][3usize] = c110;
-                self.sens[1usize][4usize] = c114;
-                self.sens[1usize][5usize] = c118;
-                self.sens[2usize][0usize] = c19;
-                self.sens[2usize][1usize] = c120;
-                self.sens[2usize][2usize] = c21;
-                self.sens[2usize][3usize] = c122;
-                self.sens[2usize][4usize] = c23;
-                self.sens[2usize][5usize] = c124;
-                self.hsum[0usize][0usize] = c312;
-                self.hsum[1usize][0usize] = c316;
-                self.hsum[1usize][1usize] = c318;
-                self.hsum[2usize][0usize] = c322;
-                self.hsum[2usize][1usize] = c324;
-                self.hsum[2usize][2usize] = c326;
-                self.hsum[3usize][0usize] = c330;
-                self.hsum[3usize][1usize] = c332;
-                self.hsum[3usize][2usize] = c334;
-                self.hsum[3usize][3usize] = c336;
-                self.hsum[4usize][0usize] = c340;
-                self.hsum[4usize][1usize] = c342;
-                self.hsum[4usize][2usize] = c344;
-                self.hsum[4usize][3usize] = c346;
-                self.hsum[4usize][4usize] = c348;
-                self.hsum[5usize][0usize] = c352;
-                self.hsum[5usize][1usize] = c354;
-                self.hsum[5usize][2usize] = c356;
-                self.hsum[5usize][3usize] = c358;
-                self.hsum[5usize][4usize] = c360;
-                self.hsum[5usize][5usize] = c362;
-                self.gsum[0usize] = c310;
-                self.gsum[1usize] = c314;
-                self.gsum[2usize] = c320;
-                self.gsum[3usize] = c328;
-                self.gsum[4usize] = c338;
-                self.gsum[5usize] = c350;
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 3usize]) -> Self {
+            Self {
+                x: values[0usize],
+                y: values[1usize],
+                theta: values[2usize],
             }
         }
-        {
-            let k: usize = 14usize;
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize> for UnicycleLoopedState<S> {
+        fn to_array(&self) -> [S; 3usize] {
+            UnicycleLoopedState::to_array(self)
+        }
+        fn from_array(values: [S; 3usize]) -> Self {
+            UnicycleLoopedState::from_array(values)
+        }
+    }
+    impl<S: Copy> UnicycleLoopedInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 2usize] {
+            [self.v, self.w]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 2usize]) -> Self {
+            Self {
+                v: values[0usize],
+                w: values[1usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for UnicycleLoopedInput<S> {
+        fn to_array(&self) -> [S; 2usize] {
+            UnicycleLoopedInput::to_array(self)
+        }
+        fn from_array(values: [S; 2usize]) -> Self {
+            UnicycleLoopedInput::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for UnicycleLoopedParams<S> {
+        fn default() -> Self {
+            Self {
+                _scalar: ::core::marker::PhantomData,
+            }
+        }
+    }
+    impl<S: Copy> UnicycleLoopedParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 0usize] {
+            []
+        }
+    }
+    impl<S: Copy + Default> UnicycleLoopedParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 0usize]) -> Self {
+            Self { ..Default::default() }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> UnicycleLoopedParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for UnicycleLoopedReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 3usize]; 15usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> UnicycleLoopedReference<S> {
+        /// The same reference row at every stage.
+        pub fn constant(row: [S; 3usize]) -> Self {
+            Self {
+                track: [row; 15usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl UnicycleLooped {
+        /// Number of states.
+        pub const STATES: usize = 3usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 2usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 15usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 3usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 3usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 2usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 0usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 6usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 0usize;
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t6: S = t3 * ::mpc_runtime::Scalar::cos(t2);
+            let t8: S = t3 * ::mpc_runtime::Scalar::sin(t2);
+            [t6, t8, t4]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t14: S = t4 * S::constant(0.025);
+            let t15: S = t2 + t14;
+            let t17: S = t3 * ::mpc_runtime::Scalar::cos(t15);
+            let t19: S = t3 * ::mpc_runtime::Scalar::sin(t15);
+            let t29: S = t4 * S::constant(0.05);
+            let t30: S = t2 + t29;
+            let t53: S = S::constant(0.008333333333333333)
+                * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
+            let t54: S = t2 + t53;
+            let t63: S = t14 + t54;
+            let t65: S = t3 * ::mpc_runtime::Scalar::cos(t63);
+            let t67: S = t3 * ::mpc_runtime::Scalar::sin(t63);
+            let t76: S = t29 + t54;
+            let t86: S = x[0]
+                + (t3 * ::mpc_runtime::Scalar::cos(t30)
+                    + (t3 * ::mpc_runtime::Scalar::cos(t2)
+                        + (t17 + t17) * S::constant(2.0)))
+                    * S::constant(0.008333333333333333)
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::cos(t76)
+                        + (t3 * ::mpc_runtime::Scalar::cos(t54)
+                            + S::constant(2.0) * (t65 + t65)));
+            let t92: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::sin(t30)
+                        + (t3 * ::mpc_runtime::Scalar::sin(t2)
+                            + S::constant(2.0) * (t19 + t19)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::sin(t76)
+                        + (t3 * ::mpc_runtime::Scalar::sin(t54)
+                            + S::constant(2.0) * (t67 + t67)));
+            let t93: S = t53 + t54;
+            [t86, t92, t93]
+        }
+        /// The declared outputs.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+        ) -> [S; 2usize] {
+            let t2: S = x[2];
+            let t96: S = x[0] + ::mpc_runtime::Scalar::cos(t2) * S::constant(0.2);
+            let t98: S = x[1] + ::mpc_runtime::Scalar::sin(t2) * S::constant(0.2);
+            [t96, t98]
+        }
+        ///The step and its Jacobian's 6 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> ([S; 3usize], [S; 6usize]) {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t5: S = ::mpc_runtime::Scalar::cos(t2);
+            let t7: S = ::mpc_runtime::Scalar::sin(t2);
+            let t14: S = t4 * S::constant(0.025);
+            let t15: S = t2 + t14;
+            let t16: S = ::mpc_runtime::Scalar::cos(t15);
+            let t17: S = t3 * t16;
+            let t18: S = ::mpc_runtime::Scalar::sin(t15);
+            let t19: S = t3 * t18;
+            let t29: S = t4 * S::constant(0.05);
+            let t30: S = t2 + t29;
+            let t31: S = ::mpc_runtime::Scalar::cos(t30);
+            let t33: S = ::mpc_runtime::Scalar::sin(t30);
+            let t41: S = (t3 * t31 + (t3 * t5 + (t17 + t17) * S::constant(2.0)))
+                * S::constant(0.008333333333333333);
+            let t53: S = S::constant(0.008333333333333333)
+                * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
+            let t54: S = t2 + t53;
+            let t55: S = ::mpc_runtime::Scalar::cos(t54);
+            let t57: S = ::mpc_runtime::Scalar::sin(t54);
+            let t63: S = t14 + t54;
+            let t64: S = ::mpc_runtime::Scalar::cos(t63);
+            let t65: S = t3 * t64;
+            let t66: S = ::mpc_runtime::Scalar::sin(t63);
+            let t67: S = t3 * t66;
+            let t76: S = t29 + t54;
+            let t77: S = ::mpc_runtime::Scalar::cos(t76);
+            let t79: S = ::mpc_runtime::Scalar::sin(t76);
+            let t85: S = S::constant(0.008333333333333333)
+                * (t3 * t77 + (t3 * t55 + S::constant(2.0) * (t65 + t65)));
+            let t86: S = x[0] + t41 + t85;
+            let t92: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t3 * t33 + (t3 * t7 + S::constant(2.0) * (t19 + t19)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t79 + (t3 * t57 + S::constant(2.0) * (t67 + t67)));
+            let t93: S = t53 + t54;
+            let t104: S = -t18;
+            let t105: S = t3 * t104;
+            let t108: S = -t33;
+            let t115: S = -t57;
+            let t120: S = -t66;
+            let t121: S = t3 * t120;
+            let t128: S = -t79;
+            let t135: S = S::constant(0.008333333333333333)
+                * (t3 * t108 + (t3 * -t7 + S::constant(2.0) * (t105 + t105)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t128 + (t3 * t115 + S::constant(2.0) * (t121 + t121)));
+            let t136: S = t41 + t85;
+            let t170: S = S::constant(0.008333333333333333)
+                * (t31 + (t5 + S::constant(2.0) * (t16 + t16)))
+                + S::constant(0.008333333333333333)
+                    * (t77 + (t55 + S::constant(2.0) * (t64 + t64)));
+            let t176: S = S::constant(0.008333333333333333)
+                * (t33 + (t7 + S::constant(2.0) * (t18 + t18)))
+                + S::constant(0.008333333333333333)
+                    * (t79 + (t57 + S::constant(2.0) * (t66 + t66)));
+            let t178: S = t3 * (S::constant(0.025) * t104);
+            let t179: S = t3 * (S::constant(0.025) * t16);
+            let t209: S = t3 * (t120 * S::constant(0.07500000000000001));
+            let t211: S = t3 * (t64 * S::constant(0.07500000000000001));
+            let t230: S = S::constant(0.008333333333333333)
+                * (t3 * (S::constant(0.05) * t108) + S::constant(2.0) * (t178 + t178))
+                + S::constant(0.008333333333333333)
+                    * (t3 * (t128 * S::constant(0.1))
+                        + (t3 * (S::constant(0.05) * t115)
+                            + S::constant(2.0) * (t209 + t209)));
+            let t236: S = S::constant(0.008333333333333333)
+                * (t3 * (S::constant(0.05) * t31) + S::constant(2.0) * (t179 + t179))
+                + S::constant(0.008333333333333333)
+                    * (t3 * (t77 * S::constant(0.1))
+                        + (t3 * (S::constant(0.05) * t55)
+                            + S::constant(2.0) * (t211 + t211)));
+            ([t86, t92, t93], [t135, t136, t170, t230, t176, t236])
+        }
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+        ) -> ([S; 3usize], [S; 2usize]) {
+            let t2: S = x[2];
+            let t7: S = ::mpc_runtime::Scalar::sin(t2);
+            let t95: S = ::mpc_runtime::Scalar::cos(t2) * S::constant(0.2);
+            let t96: S = x[0] + t95;
+            let t98: S = x[1] + t7 * S::constant(0.2);
+            let t237: S = S::constant(0.2) * -t7;
+            ([t96, t98, t2], [t237, t95])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t96: S = x[0] + ::mpc_runtime::Scalar::cos(t2) * S::constant(0.2);
+            let t98: S = x[1] + ::mpc_runtime::Scalar::sin(t2) * S::constant(0.2);
+            [t96, t98, t2]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for UnicycleLooped<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "UnicycleLooped",
+            states: &["x", "y", "theta"],
+            inputs: &["v", "w"],
+            params: &[],
+            outputs: &["px", "py"],
+            prediction: 15usize,
+            control: 3usize,
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::Output(0usize),
+                ::mpc_runtime::mpc::Quantity::Output(1usize),
+                ::mpc_runtime::mpc::Quantity::State(2usize),
+            ],
+            track: &[
+                (::mpc_runtime::mpc::Quantity::Output(0usize), 10f64),
+                (::mpc_runtime::mpc::Quantity::Output(1usize), 10f64),
+                (::mpc_runtime::mpc::Quantity::State(2usize), 0.5f64),
+            ],
+            terminal: &[],
+            input_weight: &[0.1f64, 0.1f64],
+            input_rate_weight: &[0.05f64, 0.05f64],
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
+                    soft: None,
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-1.5f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
+                    soft: None,
+                },
+            ],
+            penalties: &[],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Ltv,
+            warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+        };
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&UnicycleLooped::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&UnicycleLooped::outputs(&x, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            panic!("{} has no penalty {j}", "UnicycleLooped")
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for UnicycleLoopedKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+                sens: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 3usize],
+                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
+                gsum: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 6usize, 0usize>
+    for UnicycleLoopedKernels<T> {
+        type State = UnicycleLoopedState<T>;
+        type Reference = UnicycleLoopedReference<T>;
+        type Params = UnicycleLoopedParams<T>;
+        type States = [[T; 3usize]; 15usize];
+        const LINEARIZATION_OPERATIONS: usize = UnicycleLooped::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = UnicycleLooped::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = UnicycleLooped::OBJECTIVE_OPERATIONS;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>) {}
+        fn check(
+            state: &UnicycleLoopedState<T>,
+            reference: &UnicycleLoopedReference<T>,
+            params: &UnicycleLoopedParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
             {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 2usize]; 3usize],
+            state: &UnicycleLoopedState<T>,
+            reference: &UnicycleLoopedReference<T>,
+            params: &UnicycleLoopedParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..15usize {
+                let u = moves[k.min(2usize)];
+                let (next, jac) = UnicycleLooped::linearize(&self.xbar[k], &u, &p);
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+                let (obs, obs_jac) = UnicycleLooped::observe(&next, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[2usize] - reference.track[k][2usize];
+                cost += T::constant(0.5) * e * e;
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &UnicycleLoopedReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c0: T = moves[0][0];
+                let c1: T = moves[0][1];
+                let c2: T = moves[1][0];
+                let c3: T = moves[1][1];
+                let c4: T = moves[2][0];
+                let c5: T = moves[2][1];
+                let c13: T = uref[0] * T::constant(-0.2);
+                let c17: T = uref[1] * T::constant(-0.2);
+                let c23: T = c2 * T::constant(-0.1);
+                let c24: T = c13 + uprev[0] * T::constant(-0.1) + c0 * T::constant(0.4)
+                    + c23;
+                let c27: T = c3 * T::constant(-0.1);
+                let c28: T = c17 + uprev[1] * T::constant(-0.1) + c1 * T::constant(0.4)
+                    + c27;
+                let c34: T = c13 + c0 * T::constant(-0.1) + c2 * T::constant(0.4)
+                    + c4 * T::constant(-0.1);
+                let c40: T = c17 + c1 * T::constant(-0.1) + c3 * T::constant(0.4)
+                    + c5 * T::constant(-0.1);
+                let c43: T = c13 + c23 + c4 * T::constant(0.30000000000000004);
+                let c46: T = c17 + c27 + c5 * T::constant(0.30000000000000004);
+                self.gsum[0usize] = c24;
+                self.gsum[1usize] = c28;
+                self.gsum[2usize] = c34;
+                self.gsum[3usize] = c40;
+                self.gsum[4usize] = c43;
+                self.gsum[5usize] = c46;
+            }
+            self.hsum[0usize][0usize] = T::constant(0.4);
+            self.hsum[1usize][0usize] = T::constant(0.0);
+            self.hsum[1usize][1usize] = T::constant(0.4);
+            self.hsum[2usize][0usize] = T::constant(-0.1);
+            self.hsum[2usize][1usize] = T::constant(0.0);
+            self.hsum[2usize][2usize] = T::constant(0.4);
+            self.hsum[3usize][0usize] = T::constant(0.0);
+            self.hsum[3usize][1usize] = T::constant(-0.1);
+            self.hsum[3usize][2usize] = T::constant(0.0);
+            self.hsum[3usize][3usize] = T::constant(0.4);
+            self.hsum[4usize][0usize] = T::constant(0.0);
+            self.hsum[4usize][1usize] = T::constant(0.0);
+            self.hsum[4usize][2usize] = T::constant(-0.1);
+            self.hsum[4usize][3usize] = T::constant(0.0);
+            self.hsum[4usize][4usize] = T::constant(0.30000000000000004);
+            self.hsum[5usize][0usize] = T::constant(0.0);
+            self.hsum[5usize][1usize] = T::constant(0.0);
+            self.hsum[5usize][2usize] = T::constant(0.0);
+            self.hsum[5usize][3usize] = T::constant(-0.1);
+            self.hsum[5usize][4usize] = T::constant(0.0);
+            self.hsum[5usize][5usize] = T::constant(0.30000000000000004);
+            self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 3usize];
+            for k in 0..14usize {
                 {
                     let c19: T = self.sens[2][0];
                     let c20: T = self.sens[2][1];
@@ -2693,418 +2574,608 @@ for UnicycleLoopedKernels<T> {
                     self.gsum[5usize] = c350;
                 }
             }
-        }
-        for a in 0..6usize {
-            for b in 0..=a {
-                qp.h[a][b] = self.hsum[a][b];
-                qp.h[b][a] = self.hsum[a][b];
+            {
+                let k: usize = 14usize;
+                {
+                    {
+                        let c19: T = self.sens[2][0];
+                        let c20: T = self.sens[2][1];
+                        let c21: T = self.sens[2][2];
+                        let c22: T = self.sens[2][3];
+                        let c23: T = self.sens[2][4];
+                        let c24: T = self.sens[2][5];
+                        let c52: T = if k.min(2) == 0 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c53: T = if k.min(2) == 1 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c54: T = if k.min(2) == 2 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c56: T = self.jac[k][0];
+                        let c57: T = self.jac[k][1];
+                        let c58: T = self.jac[k][2];
+                        let c59: T = self.jac[k][3];
+                        let c60: T = self.jac[k][4];
+                        let c61: T = self.jac[k][5];
+                        let c66: T = self.obs_jac[k][0];
+                        let c67: T = self.obs_jac[k][1];
+                        let c74: T = self.sens[0][0] + c19 * c56 + c52 * c58;
+                        let c78: T = self.sens[0][1] + c20 * c56 + c52 * c59;
+                        let c82: T = self.sens[0][2] + c21 * c56 + c53 * c58;
+                        let c86: T = self.sens[0][3] + c22 * c56 + c53 * c59;
+                        let c90: T = self.sens[0][4] + c23 * c56 + c54 * c58;
+                        let c94: T = self.sens[0][5] + c24 * c56 + c54 * c59;
+                        let c98: T = self.sens[1][0] + c19 * c57 + c52 * c60;
+                        let c102: T = self.sens[1][1] + c20 * c57 + c52 * c61;
+                        let c106: T = self.sens[1][2] + c21 * c57 + c53 * c60;
+                        let c110: T = self.sens[1][3] + c22 * c57 + c53 * c61;
+                        let c114: T = self.sens[1][4] + c23 * c57 + c54 * c60;
+                        let c118: T = self.sens[1][5] + c24 * c57 + c54 * c61;
+                        let c120: T = c20 + c52 * T::constant(0.1);
+                        let c122: T = c22 + c53 * T::constant(0.1);
+                        let c124: T = c24 + c54 * T::constant(0.1);
+                        let c126: T = c74 + c19 * c66;
+                        let c128: T = c78 + c66 * c120;
+                        let c130: T = c82 + c21 * c66;
+                        let c132: T = c86 + c66 * c122;
+                        let c134: T = c90 + c23 * c66;
+                        let c136: T = c94 + c66 * c124;
+                        let c150: T = c98 + c19 * c67;
+                        let c152: T = c102 + c67 * c120;
+                        let c154: T = c106 + c21 * c67;
+                        let c156: T = c110 + c67 * c122;
+                        let c158: T = c114 + c23 * c67;
+                        let c160: T = c118 + c67 * c124;
+                        let c185: T = self.obs[k][0] - reference.track[k][0];
+                        let c187: T = c126 * T::constant(20.0);
+                        let c192: T = c128 * T::constant(20.0);
+                        let c199: T = c130 * T::constant(20.0);
+                        let c208: T = c132 * T::constant(20.0);
+                        let c219: T = c134 * T::constant(20.0);
+                        let c232: T = c136 * T::constant(20.0);
+                        let c247: T = self.obs[k][1] - reference.track[k][1];
+                        let c248: T = c150 * T::constant(20.0);
+                        let c253: T = c152 * T::constant(20.0);
+                        let c260: T = c154 * T::constant(20.0);
+                        let c269: T = c156 * T::constant(20.0);
+                        let c280: T = c158 * T::constant(20.0);
+                        let c293: T = c160 * T::constant(20.0);
+                        let c308: T = self.obs[k][2] - reference.track[k][2];
+                        let c310: T = self.gsum[0] + c185 * c187 + c247 * c248
+                            + c19 * c308;
+                        let c312: T = self.hsum[0][0] + c126 * c187 + c150 * c248
+                            + c19 * c19;
+                        let c314: T = self.gsum[1] + c185 * c192 + c247 * c253
+                            + c120 * c308;
+                        let c316: T = self.hsum[1][0] + c126 * c192 + c150 * c253
+                            + c19 * c120;
+                        let c318: T = self.hsum[1][1] + c128 * c192 + c152 * c253
+                            + c120 * c120;
+                        let c320: T = self.gsum[2] + c185 * c199 + c247 * c260
+                            + c21 * c308;
+                        let c322: T = self.hsum[2][0] + c126 * c199 + c150 * c260
+                            + c19 * c21;
+                        let c324: T = self.hsum[2][1] + c128 * c199 + c152 * c260
+                            + c21 * c120;
+                        let c326: T = self.hsum[2][2] + c130 * c199 + c154 * c260
+                            + c21 * c21;
+                        let c328: T = self.gsum[3] + c185 * c208 + c247 * c269
+                            + c122 * c308;
+                        let c330: T = self.hsum[3][0] + c126 * c208 + c150 * c269
+                            + c19 * c122;
+                        let c332: T = self.hsum[3][1] + c128 * c208 + c152 * c269
+                            + c120 * c122;
+                        let c334: T = self.hsum[3][2] + c130 * c208 + c154 * c269
+                            + c21 * c122;
+                        let c336: T = self.hsum[3][3] + c132 * c208 + c156 * c269
+                            + c122 * c122;
+                        let c338: T = self.gsum[4] + c185 * c219 + c247 * c280
+                            + c23 * c308;
+                        let c340: T = self.hsum[4][0] + c126 * c219 + c150 * c280
+                            + c19 * c23;
+                        let c342: T = self.hsum[4][1] + c128 * c219 + c152 * c280
+                            + c23 * c120;
+                        let c344: T = self.hsum[4][2] + c130 * c219 + c154 * c280
+                            + c21 * c23;
+                        let c346: T = self.hsum[4][3] + c132 * c219 + c156 * c280
+                            + c23 * c122;
+                        let c348: T = self.hsum[4][4] + c134 * c219 + c158 * c280
+                            + c23 * c23;
+                        let c350: T = self.gsum[5] + c185 * c232 + c247 * c293
+                            + c124 * c308;
+                        let c352: T = self.hsum[5][0] + c126 * c232 + c150 * c293
+                            + c19 * c124;
+                        let c354: T = self.hsum[5][1] + c128 * c232 + c152 * c293
+                            + c120 * c124;
+                        let c356: T = self.hsum[5][2] + c130 * c232 + c154 * c293
+                            + c21 * c124;
+                        let c358: T = self.hsum[5][3] + c132 * c232 + c156 * c293
+                            + c122 * c124;
+                        let c360: T = self.hsum[5][4] + c134 * c232 + c158 * c293
+                            + c23 * c124;
+                        let c362: T = self.hsum[5][5] + c136 * c232 + c160 * c293
+                            + c124 * c124;
+                        self.sens[0usize][0usize] = c74;
+                        self.sens[0usize][1usize] = c78;
+                        self.sens[0usize][2usize] = c82;
+                        self.sens[0usize][3usize] = c86;
+                        self.sens[0usize][4usize] = c90;
+                        self.sens[0usize][5usize] = c94;
+                        self.sens[1usize][0usize] = c98;
+                        self.sens[1usize][1usize] = c102;
+                        self.sens[1usize][2usize] = c106;
+                        self.sens[1usize][3usize] = c110;
+                        self.sens[1usize][4usize] = c114;
+                        self.sens[1usize][5usize] = c118;
+                        self.sens[2usize][0usize] = c19;
+                        self.sens[2usize][1usize] = c120;
+                        self.sens[2usize][2usize] = c21;
+                        self.sens[2usize][3usize] = c122;
+                        self.sens[2usize][4usize] = c23;
+                        self.sens[2usize][5usize] = c124;
+                        self.hsum[0usize][0usize] = c312;
+                        self.hsum[1usize][0usize] = c316;
+                        self.hsum[1usize][1usize] = c318;
+                        self.hsum[2usize][0usize] = c322;
+                        self.hsum[2usize][1usize] = c324;
+                        self.hsum[2usize][2usize] = c326;
+                        self.hsum[3usize][0usize] = c330;
+                        self.hsum[3usize][1usize] = c332;
+                        self.hsum[3usize][2usize] = c334;
+                        self.hsum[3usize][3usize] = c336;
+                        self.hsum[4usize][0usize] = c340;
+                        self.hsum[4usize][1usize] = c342;
+                        self.hsum[4usize][2usize] = c344;
+                        self.hsum[4usize][3usize] = c346;
+                        self.hsum[4usize][4usize] = c348;
+                        self.hsum[5usize][0usize] = c352;
+                        self.hsum[5usize][1usize] = c354;
+                        self.hsum[5usize][2usize] = c356;
+                        self.hsum[5usize][3usize] = c358;
+                        self.hsum[5usize][4usize] = c360;
+                        self.hsum[5usize][5usize] = c362;
+                        self.gsum[0usize] = c310;
+                        self.gsum[1usize] = c314;
+                        self.gsum[2usize] = c320;
+                        self.gsum[3usize] = c328;
+                        self.gsum[4usize] = c338;
+                        self.gsum[5usize] = c350;
+                    }
+                }
+            }
+            for a in 0..6usize {
+                for b in 0..=a {
+                    qp.h[a][b] = self.hsum[a][b];
+                    qp.h[b][a] = self.hsum[a][b];
+                }
+            }
+            for a in 0..6usize {
+                qp.g[a] = self.gsum[a];
             }
         }
-        for a in 0..6usize {
-            qp.g[a] = self.gsum[a];
-        }
-    }
-    #[inline(always)]
-    fn bounds(
-        &self,
-        qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
-        reference: &UnicycleLoopedReference<T>,
-        params: &UnicycleLoopedParams<T>,
-    ) {
-        let p = params.scalars();
-        let uprev = reference.previous_input.to_array();
-        let lo: [T; 2usize] = [T::constant(0.0), T::constant(-1.5)];
-        let hi: [T; 2usize] = [T::constant(1.0), T::constant(1.5)];
-        for j in 0..3usize {
-            for i in 0..2usize {
-                qp.lb[j * 2usize + i] = lo[i];
-                qp.ub[j * 2usize + i] = hi[i];
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+            reference: &UnicycleLoopedReference<T>,
+            params: &UnicycleLoopedParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 2usize] = [T::constant(0.0), T::constant(-1.5)];
+            let hi: [T; 2usize] = [T::constant(1.0), T::constant(1.5)];
+            for j in 0..3usize {
+                for i in 0..2usize {
+                    qp.lb[j * 2usize + i] = lo[i];
+                    qp.ub[j * 2usize + i] = hi[i];
+                }
             }
         }
-    }
-    fn increment_limits(params: &UnicycleLoopedParams<T>) -> [(T, T); 2usize] {
-        let p = params.scalars();
-        let (lo, hi): ([T; 2usize], [T; 2usize]) = (
-            [
-                -<T as ::mpc_runtime::Real>::INFINITY,
-                -<T as ::mpc_runtime::Real>::INFINITY,
-            ],
-            [<T as ::mpc_runtime::Real>::INFINITY, <T as ::mpc_runtime::Real>::INFINITY],
-        );
-        ::core::array::from_fn(|i| (lo[i], hi[i]))
-    }
-    fn value_and_gradient(
-        &mut self,
-        moves: &[[T; 2usize]; 3usize],
-        state: &UnicycleLoopedState<T>,
-        reference: &UnicycleLoopedReference<T>,
-        params: &UnicycleLoopedParams<T>,
-    ) -> Result<(T, [[T; 2usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
-        };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..15usize {
-            let (next, jac) = UnicycleLooped::linearize(
-                &self.xbar[k],
-                &moves[k.min(2usize)],
-                &p,
+        fn increment_limits(params: &UnicycleLoopedParams<T>) -> [(T, T); 2usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 2usize], [T; 2usize]) = (
+                [
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                ],
+                [
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                ],
             );
-            self.jac[k] = jac;
-            let (obs, obs_jac) = UnicycleLooped::observe(&next, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(10.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(10.0) * e * e;
-            let e = obs[2usize] - reference.track[k][2usize];
-            cost += T::constant(0.5) * e * e;
-            finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
-                & finite(&obs_jac);
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            self.xbar[k + 1] = next;
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
         }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
-        let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
-        for k in (0..15usize).rev() {
-            let obs = &self.obs[k];
-            let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
-            dy[0usize] += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
-            dy[1usize] += T::constant(20.0) * (obs[1usize] - reference.track[k][1usize]);
-            dy[2usize] += T::constant(1.0) * (obs[2usize] - reference.track[k][2usize]);
-            let c: [[T; 3usize]; 3usize] = [
-                [T::constant(1.0), T::constant(0.0), self.obs_jac[k][0usize]],
-                [T::constant(0.0), T::constant(1.0), self.obs_jac[k][1usize]],
-                [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
-            ];
-            for o in 0..3usize {
-                for i in 0..3usize {
-                    lambda[i] += dy[o] * c[o][i];
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 2usize]; 3usize],
+            state: &UnicycleLoopedState<T>,
+            reference: &UnicycleLoopedReference<T>,
+            params: &UnicycleLoopedParams<T>,
+        ) -> Result<(T, [[T; 2usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..15usize {
+                let (next, jac) = UnicycleLooped::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(2usize)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = UnicycleLooped::observe(&next, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[2usize] - reference.track[k][2usize];
+                cost += T::constant(0.5) * e * e;
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            for k in (0..15usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+                dy[0usize]
+                    += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += T::constant(20.0) * (obs[1usize] - reference.track[k][1usize]);
+                dy[2usize]
+                    += T::constant(1.0) * (obs[2usize] - reference.track[k][2usize]);
+                let c: [[T; 3usize]; 3usize] = [
+                    [T::constant(1.0), T::constant(0.0), self.obs_jac[k][0usize]],
+                    [T::constant(0.0), T::constant(1.0), self.obs_jac[k][1usize]],
+                    [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
+                ];
+                for o in 0..3usize {
+                    for i in 0..3usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                let b: [[T; 2usize]; 3usize] = [
+                    [self.jac[k][2usize], self.jac[k][3usize]],
+                    [self.jac[k][4usize], self.jac[k][5usize]],
+                    [T::constant(0.0), T::constant(0.1)],
+                ];
+                let m = k.min(2usize);
+                for i in 0..2usize {
+                    for r in 0..3usize {
+                        grad[m * 2usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 3usize]; 3usize] = [
+                    [T::constant(1.0), T::constant(0.0), self.jac[k][0usize]],
+                    [T::constant(0.0), T::constant(1.0), self.jac[k][1usize]],
+                    [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..3usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 2usize + 0usize]
+                    += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.1) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.1) * (moves[j][0usize] - previous);
                 }
             }
-            let b: [[T; 2usize]; 3usize] = [
-                [self.jac[k][2usize], self.jac[k][3usize]],
-                [self.jac[k][4usize], self.jac[k][5usize]],
-                [T::constant(0.0), T::constant(0.1)],
-            ];
-            let m = k.min(2usize);
-            for i in 0..2usize {
-                for r in 0..3usize {
-                    grad[m * 2usize + i] += b[r][i] * lambda[r];
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 2usize + 1usize]
+                    += T::constant(0.2) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.1) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.1) * (moves[j][1usize] - previous);
                 }
             }
-            let a: [[T; 3usize]; 3usize] = [
-                [T::constant(1.0), T::constant(0.0), self.jac[k][0usize]],
-                [T::constant(0.0), T::constant(1.0), self.jac[k][1usize]],
-                [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
-            ];
-            lambda = ::core::array::from_fn(|i| {
-                let mut s = <T as ::mpc_runtime::Real>::ZERO;
-                for r in 0..3usize {
-                    s += a[r][i] * lambda[r];
-                }
-                s
-            });
-        }
-        for j in 0..3usize {
-            let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            grad[j * 2usize + 0usize]
-                += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
-                    + T::constant(0.1) * (moves[j][0usize] - previous);
-            if j > 0 {
-                grad[(j - 1) * 2usize + 0usize]
-                    -= T::constant(0.1) * (moves[j][0usize] - previous);
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
             }
-        }
-        for j in 0..3usize {
-            let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            grad[j * 2usize + 1usize]
-                += T::constant(0.2) * (moves[j][1usize] - uref[1usize])
-                    + T::constant(0.1) * (moves[j][1usize] - previous);
-            if j > 0 {
-                grad[(j - 1) * 2usize + 1usize]
-                    -= T::constant(0.1) * (moves[j][1usize] - previous);
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
             }
-        }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
-        }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
-        }
-        if !finite(&grad) {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        Ok((
-            cost,
-            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i])),
-        ))
-    }
-    #[inline(always)]
-    fn predict(
-        moves: &[[T; 2usize]; 3usize],
-        state: &UnicycleLoopedState<T>,
-        reference: &UnicycleLoopedReference<T>,
-        params: &UnicycleLoopedParams<T>,
-    ) -> (T, [[T; 3usize]; 15usize]) {
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut x = state.to_array();
-        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
-        for k in 0..15usize {
-            x = UnicycleLooped::step(&x, &moves[k.min(2usize)], &p);
-            states[k] = x;
-            let obs = UnicycleLooped::observed(&x, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(10.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(10.0) * e * e;
-            let e = obs[2usize] - reference.track[k][2usize];
-            cost += T::constant(0.5) * e * e;
-        }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
-        }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
-        }
-        (cost, states)
-    }
-    fn states(&self) -> [[T; 3usize]; 15usize] {
-        ::core::array::from_fn(|k| self.xbar[k + 1])
-    }
-}
-impl UnicycleLooped {
-    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-    pub fn new() -> Self {
-        Self::default()
-    }
-    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing), counted in the macro (a penalty over an array for
-    /// one entry).
-    pub const GENERATED_OPERATIONS: usize = 6254usize;
-    /// Arithmetic operations of one adjoint gradient with the objective (the
-    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
-    pub const GRADIENT_OPERATIONS: usize = 3183usize;
-    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
-    pub const OBJECTIVE_OPERATIONS: usize = 1176usize;
-    /// Whether the condensing code is unrolled over the stages (else a loop).
-    pub const UNROLLED: bool = false;
-}
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for UnicycleLooped<T> {
-    fn default() -> Self {
-        Self {
-            solver: ::mpc_runtime::__private::Solver::new(
-                UnicycleLoopedKernels::default(),
-            ),
-        }
-    }
-}
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
-    /// Forgets the previous solution: the next solve starts cold, from zero moves.
-    pub fn reset(&mut self) {
-        self.solver.reset();
-    }
-    /// The moves of the last successful solve.
-    pub fn moves(&self) -> [UnicycleLoopedInput<T>; 3usize] {
-        self.solver.moves().map(UnicycleLoopedInput::from_array)
-    }
-    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
-    pub fn start_moves(&self) -> [UnicycleLoopedInput<T>; 3usize] {
-        self.solver.start_moves().map(UnicycleLoopedInput::from_array)
-    }
-    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
-    pub fn set_moves(&mut self, moves: &[UnicycleLoopedInput<T>; 3usize]) {
-        self.solver.set_start(moves.map(|m| m.to_array()));
-    }
-    /// The QP of the last linearisation (the tests compare it with the witness's); after
-    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
-    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize> {
-        self.solver.qp()
-    }
-    /// The QP a solve would build at `moves`: the model linearised and condensed along
-    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
-    /// at the iterate before its answer when it stopped on the gradient alone).
-    /// Changes the linearisation, not the moves or the warm start.
-    pub fn qp_at(
-        &mut self,
-        state: &UnicycleLoopedState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &UnicycleLoopedReference<T>,
-        params: &UnicycleLoopedParams<T>,
-    ) -> Result<
-        &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
-        ::mpc_runtime::mpc::SolveError,
-    > {
-        self.solver.qp_at(moves, state, reference, params)
-    }
-    /// The objective of `moves` from `state`: the cost of the declared problem with
-    /// the model simulated, the soft bounds' slacks at their smallest (the
-    /// violations), and the penalties summed over their arrays' entries.
-    pub fn objective(
-        state: &UnicycleLoopedState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &UnicycleLoopedReference<T>,
-        params: &UnicycleLoopedParams<T>,
-    ) -> T {
-        <UnicycleLoopedKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            2usize,
-            3usize,
-            6usize,
-            0usize,
-        >>::predict(moves, state, reference, params)
-            .0
-    }
-    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
-    /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack), by the adjoint: one pass simulating `moves` with
-    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
-    /// gradient back. Overwrites the controller's linearisation (not its moves).
-    pub fn objective_gradient(
-        &mut self,
-        state: &UnicycleLoopedState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &UnicycleLoopedReference<T>,
-        params: &UnicycleLoopedParams<T>,
-    ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
-        <UnicycleLoopedKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            2usize,
-            3usize,
-            6usize,
-            0usize,
-        >>::check(state, reference, params)?;
-        let (_, grad) = <UnicycleLoopedKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            2usize,
-            3usize,
-            6usize,
-            0usize,
-        >>::value_and_gradient(
-            &mut self.solver.kernels,
-            moves,
-            state,
-            reference,
-            params,
-        )?;
-        let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
-        flat.copy_from_slice(grad.as_flattened());
-        Ok(flat)
-    }
-    ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    pub fn solve(
-        &mut self,
-        state: &UnicycleLoopedState<T>,
-        reference: &UnicycleLoopedReference<T>,
-        params: &UnicycleLoopedParams<T>,
-    ) -> Result<UnicycleLoopedStep<T>, ::mpc_runtime::mpc::SolveError> {
-        self.solver
-            .solve_once(::mpc_runtime::mpc::WarmStart::Shift, state, reference, params)
-            .map(::mpc_runtime::__private::step)
-    }
-}
-#[allow(clippy::identity_op)]
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ::mpc_runtime::mpc::Controller<T>
-for UnicycleLooped<T> {
-    fn solve_flat(
-        &mut self,
-        a: &::mpc_runtime::mpc::Arguments<'_, T>,
-        decision: &mut [T],
-    ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
-        let lengths = [
-            (a.state.len(), 3usize),
-            (a.track.len(), 45usize),
-            (a.input_reference.len(), 2usize),
-            (a.previous_input.len(), 2usize),
-            (a.params.len(), 0usize),
-            (decision.len(), 6usize),
-        ];
-        if lengths.iter().any(|(got, want)| got != want) {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        let reference = UnicycleLoopedReference {
-            track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
-                a.track[k * 3usize + c]
-            })),
-            input: UnicycleLoopedInput::from_array(
-                ::core::array::from_fn(|i| a.input_reference[i]),
-            ),
-            previous_input: UnicycleLoopedInput::from_array(
-                ::core::array::from_fn(|i| a.previous_input[i]),
-            ),
-        };
-        let state = UnicycleLoopedState::from_array(
-            ::core::array::from_fn(|i| a.state[i]),
-        );
-        let params = UnicycleLoopedParams::from_scalars(
-            ::core::array::from_fn(|i| a.params[i]),
-        );
-        if !a.arrays.is_empty() {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        let step = self.solve(&state, &reference, &params)?;
-        for (j, m) in step.moves.iter().enumerate() {
-            for (i, v) in m.to_array().iter().enumerate() {
-                decision[j * 2usize + i] = *v;
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
             }
-        }
-        for (s, v) in step.slacks.iter().enumerate() {
-            decision[6usize + s] = *v;
-        }
-        Ok(::mpc_runtime::mpc::Outcome {
-            status: step.status,
-            iterations: step.iterations,
-            qp_iterations: step.qp_iterations,
-            kkt_residual: step.kkt_residual,
-            objective: step.objective,
-            step_length: step.step_length,
-        })
-    }
-    fn set_moves_flat(
-        &mut self,
-        moves: &[T],
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
-        if moves.len() != 6usize {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        self.solver
-            .set_start(
+            Ok((
+                cost,
                 ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
-                    moves[j * 2usize + i]
+                    grad[j * 2usize + i]
                 })),
+            ))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 2usize]; 3usize],
+            state: &UnicycleLoopedState<T>,
+            reference: &UnicycleLoopedReference<T>,
+            params: &UnicycleLoopedParams<T>,
+        ) -> (T, [[T; 3usize]; 15usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
+            for k in 0..15usize {
+                x = UnicycleLooped::step(&x, &moves[k.min(2usize)], &p);
+                states[k] = x;
+                let obs = UnicycleLooped::observed(&x, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[2usize] - reference.track[k][2usize];
+                cost += T::constant(0.5) * e * e;
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            (cost, states)
+        }
+        fn states(&self) -> [[T; 3usize]; 15usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl UnicycleLooped {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 6254usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 3183usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 1176usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = false;
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for UnicycleLooped<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private::Solver::new(
+                    UnicycleLoopedKernels::default(),
+                ),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [UnicycleLoopedInput<T>; 3usize] {
+            self.solver.moves().map(UnicycleLoopedInput::from_array)
+        }
+        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        pub fn start_moves(&self) -> [UnicycleLoopedInput<T>; 3usize] {
+            self.solver.start_moves().map(UnicycleLoopedInput::from_array)
+        }
+        ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+        pub fn set_moves(&mut self, moves: &[UnicycleLoopedInput<T>; 3usize]) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &UnicycleLoopedState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &UnicycleLoopedReference<T>,
+            params: &UnicycleLoopedParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &UnicycleLoopedState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &UnicycleLoopedReference<T>,
+            params: &UnicycleLoopedParams<T>,
+        ) -> T {
+            <UnicycleLoopedKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                6usize,
+                0usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &UnicycleLoopedState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &UnicycleLoopedReference<T>,
+            params: &UnicycleLoopedParams<T>,
+        ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
+            <UnicycleLoopedKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                6usize,
+                0usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <UnicycleLoopedKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                6usize,
+                0usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &UnicycleLoopedState<T>,
+            reference: &UnicycleLoopedReference<T>,
+            params: &UnicycleLoopedParams<T>,
+        ) -> Result<UnicycleLoopedStep<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_once(
+                    ::mpc_runtime::mpc::WarmStart::Shift,
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for UnicycleLooped<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 3usize),
+                (a.track.len(), 45usize),
+                (a.input_reference.len(), 2usize),
+                (a.previous_input.len(), 2usize),
+                (a.params.len(), 0usize),
+                (decision.len(), 6usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = UnicycleLoopedReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 3usize + c]
+                })),
+                input: UnicycleLoopedInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: UnicycleLoopedInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = UnicycleLoopedState::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
             );
-        Ok(())
+            let params = UnicycleLoopedParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 2usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[6usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 6usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 2usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn reset(&mut self) {
+            UnicycleLooped::reset(self)
+        }
     }
-    fn reset(&mut self) {
-        UnicycleLooped::reset(self)
-    }
-}
+};

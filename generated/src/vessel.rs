@@ -22,112 +22,34 @@ pub struct Vessel<T = f64> {
 ///The states of [`Vessel`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct VesselState<S = f64> {
-    #[allow(missing_docs)]
+    ///State `x`.
     pub x: S,
-    #[allow(missing_docs)]
+    ///State `y`.
     pub y: S,
-    #[allow(missing_docs)]
+    ///State `psi`.
     pub psi: S,
-    #[allow(missing_docs)]
+    ///State `u`.
     pub u: S,
-    #[allow(missing_docs)]
+    ///State `v`.
     pub v: S,
-    #[allow(missing_docs)]
+    ///State `r`.
     pub r: S,
-}
-impl<S: Copy> VesselState<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 6usize] {
-        [self.x, self.y, self.psi, self.u, self.v, self.r]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 6usize]) -> Self {
-        Self {
-            x: values[0usize],
-            y: values[1usize],
-            psi: values[2usize],
-            u: values[3usize],
-            v: values[4usize],
-            r: values[5usize],
-        }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 6usize> for VesselState<S> {
-    fn to_array(&self) -> [S; 6usize] {
-        VesselState::to_array(self)
-    }
-    fn from_array(values: [S; 6usize]) -> Self {
-        VesselState::from_array(values)
-    }
 }
 ///The inputs of [`Vessel`], by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct VesselInput<S = f64> {
-    #[allow(missing_docs)]
+    ///Input `tau_u`.
     pub tau_u: S,
-    #[allow(missing_docs)]
+    ///Input `tau_r`.
     pub tau_r: S,
-}
-impl<S: Copy> VesselInput<S> {
-    /// The values in declaration order.
-    pub fn to_array(&self) -> [S; 2usize] {
-        [self.tau_u, self.tau_r]
-    }
-    /// The record of values in declaration order.
-    #[allow(unused_variables)]
-    pub fn from_array(values: [S; 2usize]) -> Self {
-        Self {
-            tau_u: values[0usize],
-            tau_r: values[1usize],
-        }
-    }
-}
-impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for VesselInput<S> {
-    fn to_array(&self) -> [S; 2usize] {
-        VesselInput::to_array(self)
-    }
-    fn from_array(values: [S; 2usize]) -> Self {
-        VesselInput::from_array(values)
-    }
 }
 ///The run-time parameters of [`Vessel`], given at each solve.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct VesselParams<S = f64> {
-    #[allow(missing_docs)]
+    ///Run-time parameter `cx`.
     pub cx: S,
-    #[allow(missing_docs)]
+    ///Run-time parameter `cy`.
     pub cy: S,
-}
-impl<S: Copy + Default> Default for VesselParams<S> {
-    fn default() -> Self {
-        Self {
-            cx: S::default(),
-            cy: S::default(),
-        }
-    }
-}
-impl<S: Copy> VesselParams<S> {
-    /// The scalar parameters in declaration order.
-    pub fn scalars(&self) -> [S; 2usize] {
-        [self.cx, self.cy]
-    }
-}
-impl<S: Copy + Default> VesselParams<S> {
-    /// Parameters with these scalars (in declaration order) and empty arrays.
-    #[allow(unused_variables)]
-    pub fn from_scalars(values: [S; 2usize]) -> Self {
-        Self {
-            cx: values[0usize],
-            cy: values[1usize],
-        }
-    }
-}
-impl<S: ::mpc_runtime::Real> VesselParams<S> {
-    /// Whether every scalar and every entry in use is finite.
-    pub fn is_finite(&self) -> bool {
-        self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
-    }
 }
 ///What [`Vessel`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..25`), over the columns `[x, y]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -139,24 +61,6 @@ pub struct VesselReference<S = f64> {
     /// The input applied before this step: the increments' starting point.
     pub previous_input: VesselInput<S>,
 }
-impl<S: Copy + Default> Default for VesselReference<S> {
-    fn default() -> Self {
-        Self {
-            track: [[S::default(); 2usize]; 25usize],
-            input: Default::default(),
-            previous_input: Default::default(),
-        }
-    }
-}
-impl<S: Copy + Default> VesselReference<S> {
-    /// The same reference row at every stage.
-    pub fn constant(row: [S; 2usize]) -> Self {
-        Self {
-            track: [row; 25usize],
-            ..Default::default()
-        }
-    }
-}
 ///The answer of [`Vessel::solve`].
 pub type VesselStep<T = f64> = ::mpc_runtime::mpc::Step<
     T,
@@ -165,1154 +69,6 @@ pub type VesselStep<T = f64> = ::mpc_runtime::mpc::Step<
     3usize,
     50usize,
 >;
-impl Vessel {
-    /// Number of states.
-    pub const STATES: usize = 6usize;
-    /// Number of inputs.
-    pub const INPUTS: usize = 2usize;
-    /// Number of scalar run-time parameters.
-    pub const PARAMS: usize = 2usize;
-    /// Prediction horizon `Np`.
-    pub const HORIZON: usize = 25usize;
-    /// Control moves `Nc` (the last one held to `Np`).
-    pub const MOVES: usize = 3usize;
-    /// Columns of the reference window.
-    pub const REFERENCE: usize = 2usize;
-    /// Number of declared outputs.
-    pub const OUTPUTS: usize = 0usize;
-    /// Slack variables (one per soft bound, side and stage).
-    pub const SLACKS: usize = 50usize;
-    /// Variables of the condensed QP: the moves, then the slacks.
-    pub const QP_VARIABLES: usize = 56usize;
-    /// General rows of the condensed QP: the soft rows, then the increment rows.
-    pub const QP_ROWS: usize = 50usize;
-    ///The declared continuous dynamics: `x' = f(x, u, p)`.
-    #[allow(unused_variables, clippy::all)]
-    pub fn dynamics<S: ::mpc_runtime::Scalar>(
-        x: &[S; 6usize],
-        u: &[S; 2usize],
-        p: &[S; 2usize],
-    ) -> [S; 6usize] {
-        let t2: S = x[2];
-        let t3: S = x[3];
-        let t4: S = x[4];
-        let t5: S = x[5];
-        let t10: S = ::mpc_runtime::Scalar::cos(t2);
-        let t12: S = ::mpc_runtime::Scalar::sin(t2);
-        let t15: S = p[0] + (t3 * t10 - t4 * t12);
-        let t19: S = p[1] + (t3 * t12 + t4 * t10);
-        let t28: S = (u[0] + t5 * (t4 * S::constant(33.8)) - t3 * S::constant(2.0))
-            / S::constant(25.8);
-        let t35: S = (t5 * (t3 * S::constant(-25.8)) - t4 * S::constant(7.0))
-            / S::constant(33.8);
-        let t44: S = (u[1] + t4 * (t3 * S::constant(-7.9999999999999964))
-            - t5 * S::constant(1.9)) / S::constant(2.76);
-        [t15, t19, t5, t28, t35, t44]
-    }
-    /// The discrete model over one sample: the declared dynamics, discretised.
-    #[allow(unused_variables, clippy::all)]
-    pub fn step<S: ::mpc_runtime::Scalar>(
-        x: &[S; 6usize],
-        u: &[S; 2usize],
-        p: &[S; 2usize],
-    ) -> [S; 6usize] {
-        let t2: S = x[2];
-        let t3: S = x[3];
-        let t4: S = x[4];
-        let t5: S = x[5];
-        let t6: S = u[0];
-        let t7: S = u[1];
-        let t8: S = p[0];
-        let t9: S = p[1];
-        let t10: S = ::mpc_runtime::Scalar::cos(t2);
-        let t12: S = ::mpc_runtime::Scalar::sin(t2);
-        let t28: S = (t6 + t5 * (t4 * S::constant(33.8)) - t3 * S::constant(2.0))
-            / S::constant(25.8);
-        let t35: S = (t5 * (t3 * S::constant(-25.8)) - t4 * S::constant(7.0))
-            / S::constant(33.8);
-        let t44: S = (t7 + t4 * (t3 * S::constant(-7.9999999999999964))
-            - t5 * S::constant(1.9)) / S::constant(2.76);
-        let t51: S = t2 + t5 * S::constant(0.05);
-        let t53: S = t3 + t28 * S::constant(0.05);
-        let t55: S = t4 + t35 * S::constant(0.05);
-        let t57: S = t5 + t44 * S::constant(0.05);
-        let t58: S = ::mpc_runtime::Scalar::cos(t51);
-        let t60: S = ::mpc_runtime::Scalar::sin(t51);
-        let t73: S = (t6 + t57 * (S::constant(33.8) * t55) - S::constant(2.0) * t53)
-            / S::constant(25.8);
-        let t78: S = (t57 * (S::constant(-25.8) * t53) - S::constant(7.0) * t55)
-            / S::constant(33.8);
-        let t84: S = (t7 + t55 * (S::constant(-7.9999999999999964) * t53)
-            - S::constant(1.9) * t57) / S::constant(2.76);
-        let t90: S = t2 + S::constant(0.05) * t57;
-        let t92: S = t3 + S::constant(0.05) * t73;
-        let t94: S = t4 + S::constant(0.05) * t78;
-        let t96: S = t5 + S::constant(0.05) * t84;
-        let t97: S = ::mpc_runtime::Scalar::cos(t90);
-        let t99: S = ::mpc_runtime::Scalar::sin(t90);
-        let t112: S = (t6 + t96 * (S::constant(33.8) * t94) - S::constant(2.0) * t92)
-            / S::constant(25.8);
-        let t117: S = (t96 * (S::constant(-25.8) * t92) - S::constant(7.0) * t94)
-            / S::constant(33.8);
-        let t123: S = (t7 + t94 * (S::constant(-7.9999999999999964) * t92)
-            - S::constant(1.9) * t96) / S::constant(2.76);
-        let t130: S = t2 + t96 * S::constant(0.1);
-        let t132: S = t3 + t112 * S::constant(0.1);
-        let t134: S = t4 + t117 * S::constant(0.1);
-        let t136: S = t5 + t123 * S::constant(0.1);
-        let t137: S = ::mpc_runtime::Scalar::cos(t130);
-        let t139: S = ::mpc_runtime::Scalar::sin(t130);
-        let t182: S = t2
-            + S::constant(0.016666666666666666)
-                * (t136 + (t5 + S::constant(2.0) * (t57 + t96)));
-        let t188: S = t3
-            + S::constant(0.016666666666666666)
-                * ((t6 + t136 * (S::constant(33.8) * t134) - S::constant(2.0) * t132)
-                    / S::constant(25.8) + (t28 + S::constant(2.0) * (t73 + t112)));
-        let t194: S = t4
-            + S::constant(0.016666666666666666)
-                * ((t136 * (S::constant(-25.8) * t132) - S::constant(7.0) * t134)
-                    / S::constant(33.8) + (t35 + S::constant(2.0) * (t78 + t117)));
-        let t200: S = t5
-            + S::constant(0.016666666666666666)
-                * ((t7 + t134 * (S::constant(-7.9999999999999964) * t132)
-                    - S::constant(1.9) * t136) / S::constant(2.76)
-                    + (t44 + S::constant(2.0) * (t84 + t123)));
-        let t201: S = ::mpc_runtime::Scalar::cos(t182);
-        let t203: S = ::mpc_runtime::Scalar::sin(t182);
-        let t216: S = (t6 + t200 * (S::constant(33.8) * t194) - S::constant(2.0) * t188)
-            / S::constant(25.8);
-        let t221: S = (t200 * (S::constant(-25.8) * t188) - S::constant(7.0) * t194)
-            / S::constant(33.8);
-        let t227: S = (t7 + t194 * (S::constant(-7.9999999999999964) * t188)
-            - S::constant(1.9) * t200) / S::constant(2.76);
-        let t233: S = t182 + S::constant(0.05) * t200;
-        let t235: S = t188 + S::constant(0.05) * t216;
-        let t237: S = t194 + S::constant(0.05) * t221;
-        let t239: S = t200 + S::constant(0.05) * t227;
-        let t240: S = ::mpc_runtime::Scalar::cos(t233);
-        let t242: S = ::mpc_runtime::Scalar::sin(t233);
-        let t255: S = (t6 + t239 * (S::constant(33.8) * t237) - S::constant(2.0) * t235)
-            / S::constant(25.8);
-        let t260: S = (t239 * (S::constant(-25.8) * t235) - S::constant(7.0) * t237)
-            / S::constant(33.8);
-        let t266: S = (t7 + t237 * (S::constant(-7.9999999999999964) * t235)
-            - S::constant(1.9) * t239) / S::constant(2.76);
-        let t272: S = t182 + S::constant(0.05) * t239;
-        let t274: S = t188 + S::constant(0.05) * t255;
-        let t276: S = t194 + S::constant(0.05) * t260;
-        let t278: S = t200 + S::constant(0.05) * t266;
-        let t279: S = ::mpc_runtime::Scalar::cos(t272);
-        let t281: S = ::mpc_runtime::Scalar::sin(t272);
-        let t294: S = (t6 + t278 * (S::constant(33.8) * t276) - S::constant(2.0) * t274)
-            / S::constant(25.8);
-        let t299: S = (t278 * (S::constant(-25.8) * t274) - S::constant(7.0) * t276)
-            / S::constant(33.8);
-        let t305: S = (t7 + t276 * (S::constant(-7.9999999999999964) * t274)
-            - S::constant(1.9) * t278) / S::constant(2.76);
-        let t311: S = t182 + S::constant(0.1) * t278;
-        let t313: S = t188 + S::constant(0.1) * t294;
-        let t315: S = t194 + S::constant(0.1) * t299;
-        let t317: S = t200 + S::constant(0.1) * t305;
-        let t318: S = ::mpc_runtime::Scalar::cos(t311);
-        let t320: S = ::mpc_runtime::Scalar::sin(t311);
-        let t350: S = x[0]
-            + (t8 + (t132 * t137 - t134 * t139)
-                + (t8 + (t3 * t10 - t4 * t12)
-                    + S::constant(2.0)
-                        * (t8 + (t53 * t58 - t55 * t60)
-                            + (t8 + (t92 * t97 - t94 * t99)))))
-                * S::constant(0.016666666666666666)
-            + S::constant(0.016666666666666666)
-                * (t8 + (t313 * t318 - t315 * t320)
-                    + (t8 + (t188 * t201 - t194 * t203)
-                        + S::constant(2.0)
-                            * (t8 + (t235 * t240 - t237 * t242)
-                                + (t8 + (t274 * t279 - t276 * t281)))));
-        let t356: S = x[1]
-            + S::constant(0.016666666666666666)
-                * (t9 + (t132 * t139 + t134 * t137)
-                    + (t9 + (t3 * t12 + t4 * t10)
-                        + S::constant(2.0)
-                            * (t9 + (t53 * t60 + t55 * t58)
-                                + (t9 + (t92 * t99 + t94 * t97)))))
-            + S::constant(0.016666666666666666)
-                * (t9 + (t313 * t320 + t315 * t318)
-                    + (t9 + (t188 * t203 + t194 * t201)
-                        + S::constant(2.0)
-                            * (t9 + (t235 * t242 + t237 * t240)
-                                + (t9 + (t274 * t281 + t276 * t279)))));
-        let t362: S = t182
-            + S::constant(0.016666666666666666)
-                * (t317 + (t200 + S::constant(2.0) * (t239 + t278)));
-        let t368: S = t188
-            + S::constant(0.016666666666666666)
-                * ((t6 + t317 * (S::constant(33.8) * t315) - S::constant(2.0) * t313)
-                    / S::constant(25.8) + (t216 + S::constant(2.0) * (t255 + t294)));
-        let t374: S = t194
-            + S::constant(0.016666666666666666)
-                * ((t317 * (S::constant(-25.8) * t313) - S::constant(7.0) * t315)
-                    / S::constant(33.8) + (t221 + S::constant(2.0) * (t260 + t299)));
-        let t380: S = t200
-            + S::constant(0.016666666666666666)
-                * ((t7 + t315 * (S::constant(-7.9999999999999964) * t313)
-                    - S::constant(1.9) * t317) / S::constant(2.76)
-                    + (t227 + S::constant(2.0) * (t266 + t305)));
-        [t350, t356, t362, t368, t374, t380]
-    }
-    /// The declared outputs.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn outputs<S: ::mpc_runtime::Scalar>(
-        x: &[S; 6usize],
-        p: &[S; 2usize],
-    ) -> [S; 0usize] {
-        []
-    }
-    ///The step and its Jacobian's 32 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn linearize<S: ::mpc_runtime::Scalar>(
-        x: &[S; 6usize],
-        u: &[S; 2usize],
-        p: &[S; 2usize],
-    ) -> ([S; 6usize], [S; 32usize]) {
-        let t2: S = x[2];
-        let t3: S = x[3];
-        let t4: S = x[4];
-        let t5: S = x[5];
-        let t6: S = u[0];
-        let t7: S = u[1];
-        let t8: S = p[0];
-        let t9: S = p[1];
-        let t10: S = ::mpc_runtime::Scalar::cos(t2);
-        let t11: S = t3 * t10;
-        let t12: S = ::mpc_runtime::Scalar::sin(t2);
-        let t17: S = t4 * t10;
-        let t21: S = t4 * S::constant(33.8);
-        let t28: S = (t6 + t5 * t21 - t3 * S::constant(2.0)) / S::constant(25.8);
-        let t30: S = t3 * S::constant(-25.8);
-        let t35: S = (t5 * t30 - t4 * S::constant(7.0)) / S::constant(33.8);
-        let t37: S = t3 * S::constant(-7.9999999999999964);
-        let t44: S = (t7 + t4 * t37 - t5 * S::constant(1.9)) / S::constant(2.76);
-        let t51: S = t2 + t5 * S::constant(0.05);
-        let t53: S = t3 + t28 * S::constant(0.05);
-        let t55: S = t4 + t35 * S::constant(0.05);
-        let t57: S = t5 + t44 * S::constant(0.05);
-        let t58: S = ::mpc_runtime::Scalar::cos(t51);
-        let t59: S = t53 * t58;
-        let t60: S = ::mpc_runtime::Scalar::sin(t51);
-        let t65: S = t55 * t58;
-        let t68: S = S::constant(33.8) * t55;
-        let t73: S = (t6 + t57 * t68 - S::constant(2.0) * t53) / S::constant(25.8);
-        let t74: S = S::constant(-25.8) * t53;
-        let t78: S = (t57 * t74 - S::constant(7.0) * t55) / S::constant(33.8);
-        let t79: S = S::constant(-7.9999999999999964) * t53;
-        let t84: S = (t7 + t55 * t79 - S::constant(1.9) * t57) / S::constant(2.76);
-        let t90: S = t2 + S::constant(0.05) * t57;
-        let t92: S = t3 + S::constant(0.05) * t73;
-        let t94: S = t4 + S::constant(0.05) * t78;
-        let t96: S = t5 + S::constant(0.05) * t84;
-        let t97: S = ::mpc_runtime::Scalar::cos(t90);
-        let t98: S = t92 * t97;
-        let t99: S = ::mpc_runtime::Scalar::sin(t90);
-        let t104: S = t94 * t97;
-        let t107: S = S::constant(33.8) * t94;
-        let t112: S = (t6 + t96 * t107 - S::constant(2.0) * t92) / S::constant(25.8);
-        let t113: S = S::constant(-25.8) * t92;
-        let t117: S = (t96 * t113 - S::constant(7.0) * t94) / S::constant(33.8);
-        let t118: S = S::constant(-7.9999999999999964) * t92;
-        let t123: S = (t7 + t94 * t118 - S::constant(1.9) * t96) / S::constant(2.76);
-        let t130: S = t2 + t96 * S::constant(0.1);
-        let t132: S = t3 + t112 * S::constant(0.1);
-        let t134: S = t4 + t117 * S::constant(0.1);
-        let t136: S = t5 + t123 * S::constant(0.1);
-        let t137: S = ::mpc_runtime::Scalar::cos(t130);
-        let t138: S = t132 * t137;
-        let t139: S = ::mpc_runtime::Scalar::sin(t130);
-        let t144: S = t134 * t137;
-        let t147: S = S::constant(33.8) * t134;
-        let t153: S = S::constant(-25.8) * t132;
-        let t158: S = S::constant(-7.9999999999999964) * t132;
-        let t182: S = t2
-            + S::constant(0.016666666666666666)
-                * (t136 + (t5 + S::constant(2.0) * (t57 + t96)));
-        let t188: S = t3
-            + S::constant(0.016666666666666666)
-                * ((t6 + t136 * t147 - S::constant(2.0) * t132) / S::constant(25.8)
-                    + (t28 + S::constant(2.0) * (t73 + t112)));
-        let t194: S = t4
-            + S::constant(0.016666666666666666)
-                * ((t136 * t153 - S::constant(7.0) * t134) / S::constant(33.8)
-                    + (t35 + S::constant(2.0) * (t78 + t117)));
-        let t200: S = t5
-            + S::constant(0.016666666666666666)
-                * ((t7 + t134 * t158 - S::constant(1.9) * t136) / S::constant(2.76)
-                    + (t44 + S::constant(2.0) * (t84 + t123)));
-        let t201: S = ::mpc_runtime::Scalar::cos(t182);
-        let t202: S = t188 * t201;
-        let t203: S = ::mpc_runtime::Scalar::sin(t182);
-        let t208: S = t194 * t201;
-        let t211: S = S::constant(33.8) * t194;
-        let t216: S = (t6 + t200 * t211 - S::constant(2.0) * t188) / S::constant(25.8);
-        let t217: S = S::constant(-25.8) * t188;
-        let t221: S = (t200 * t217 - S::constant(7.0) * t194) / S::constant(33.8);
-        let t222: S = S::constant(-7.9999999999999964) * t188;
-        let t227: S = (t7 + t194 * t222 - S::constant(1.9) * t200) / S::constant(2.76);
-        let t233: S = t182 + S::constant(0.05) * t200;
-        let t235: S = t188 + S::constant(0.05) * t216;
-        let t237: S = t194 + S::constant(0.05) * t221;
-        let t239: S = t200 + S::constant(0.05) * t227;
-        let t240: S = ::mpc_runtime::Scalar::cos(t233);
-        let t241: S = t235 * t240;
-        let t242: S = ::mpc_runtime::Scalar::sin(t233);
-        let t247: S = t237 * t240;
-        let t250: S = S::constant(33.8) * t237;
-        let t255: S = (t6 + t239 * t250 - S::constant(2.0) * t235) / S::constant(25.8);
-        let t256: S = S::constant(-25.8) * t235;
-        let t260: S = (t239 * t256 - S::constant(7.0) * t237) / S::constant(33.8);
-        let t261: S = S::constant(-7.9999999999999964) * t235;
-        let t266: S = (t7 + t237 * t261 - S::constant(1.9) * t239) / S::constant(2.76);
-        let t272: S = t182 + S::constant(0.05) * t239;
-        let t274: S = t188 + S::constant(0.05) * t255;
-        let t276: S = t194 + S::constant(0.05) * t260;
-        let t278: S = t200 + S::constant(0.05) * t266;
-        let t279: S = ::mpc_runtime::Scalar::cos(t272);
-        let t280: S = t274 * t279;
-        let t281: S = ::mpc_runtime::Scalar::sin(t272);
-        let t286: S = t276 * t279;
-        let t289: S = S::constant(33.8) * t276;
-        let t294: S = (t6 + t278 * t289 - S::constant(2.0) * t274) / S::constant(25.8);
-        let t295: S = S::constant(-25.8) * t274;
-        let t299: S = (t278 * t295 - S::constant(7.0) * t276) / S::constant(33.8);
-        let t300: S = S::constant(-7.9999999999999964) * t274;
-        let t305: S = (t7 + t276 * t300 - S::constant(1.9) * t278) / S::constant(2.76);
-        let t311: S = t182 + S::constant(0.1) * t278;
-        let t313: S = t188 + S::constant(0.1) * t294;
-        let t315: S = t194 + S::constant(0.1) * t299;
-        let t317: S = t200 + S::constant(0.1) * t305;
-        let t318: S = ::mpc_runtime::Scalar::cos(t311);
-        let t319: S = t313 * t318;
-        let t320: S = ::mpc_runtime::Scalar::sin(t311);
-        let t325: S = t315 * t318;
-        let t328: S = S::constant(33.8) * t315;
-        let t334: S = S::constant(-25.8) * t313;
-        let t339: S = S::constant(-7.9999999999999964) * t313;
-        let t350: S = x[0]
-            + (t8 + (t138 - t134 * t139)
-                + (t8 + (t11 - t4 * t12)
-                    + S::constant(2.0)
-                        * (t8 + (t59 - t55 * t60) + (t8 + (t98 - t94 * t99)))))
-                * S::constant(0.016666666666666666)
-            + S::constant(0.016666666666666666)
-                * (t8 + (t319 - t315 * t320)
-                    + (t8 + (t202 - t194 * t203)
-                        + S::constant(2.0)
-                            * (t8 + (t241 - t237 * t242)
-                                + (t8 + (t280 - t276 * t281)))));
-        let t356: S = x[1]
-            + S::constant(0.016666666666666666)
-                * (t9 + (t132 * t139 + t144)
-                    + (t9 + (t3 * t12 + t17)
-                        + S::constant(2.0)
-                            * (t9 + (t53 * t60 + t65) + (t9 + (t92 * t99 + t104)))))
-            + S::constant(0.016666666666666666)
-                * (t9 + (t313 * t320 + t325)
-                    + (t9 + (t188 * t203 + t208)
-                        + S::constant(2.0)
-                            * (t9 + (t235 * t242 + t247)
-                                + (t9 + (t274 * t281 + t286)))));
-        let t362: S = t182
-            + S::constant(0.016666666666666666)
-                * (t317 + (t200 + S::constant(2.0) * (t239 + t278)));
-        let t368: S = t188
-            + S::constant(0.016666666666666666)
-                * ((t6 + t317 * t328 - S::constant(2.0) * t313) / S::constant(25.8)
-                    + (t216 + S::constant(2.0) * (t255 + t294)));
-        let t374: S = t194
-            + S::constant(0.016666666666666666)
-                * ((t317 * t334 - S::constant(7.0) * t315) / S::constant(33.8)
-                    + (t221 + S::constant(2.0) * (t260 + t299)));
-        let t380: S = t200
-            + S::constant(0.016666666666666666)
-                * ((t7 + t315 * t339 - S::constant(1.9) * t317) / S::constant(2.76)
-                    + (t227 + S::constant(2.0) * (t266 + t305)));
-        let t383: S = -t12;
-        let t390: S = -t60;
-        let t397: S = -t99;
-        let t404: S = -t139;
-        let t419: S = -t203;
-        let t428: S = -t242;
-        let t437: S = -t281;
-        let t446: S = -t320;
-        let t456: S = S::constant(0.016666666666666666)
-            * (t132 * t404 - t144
-                + (t3 * t383 - t17
-                    + S::constant(2.0) * (t53 * t390 - t65 + (t92 * t397 - t104))))
-            + S::constant(0.016666666666666666)
-                * (t313 * t446 - t325
-                    + (t188 * t419 - t208
-                        + S::constant(2.0)
-                            * (t235 * t428 - t247 + (t274 * t437 - t286))));
-        let t462: S = S::constant(0.016666666666666666)
-            * (t138 + t134 * t404
-                + (t11 + t4 * t383
-                    + S::constant(2.0) * (t59 + t55 * t390 + (t98 + t94 * t397))))
-            + S::constant(0.016666666666666666)
-                * (t319 + t315 * t446
-                    + (t202 + t194 * t419
-                        + S::constant(2.0)
-                            * (t241 + t237 * t428 + (t280 + t276 * t437))));
-        let t466: S = t5 * S::constant(-25.8) / S::constant(33.8);
-        let t468: S = t4 * S::constant(-7.9999999999999964) / S::constant(2.76);
-        let t473: S = S::constant(0.05) * t466;
-        let t474: S = S::constant(0.05) * t468;
-        let t488: S = (t68 * t474 + t57 * (t466 * S::constant(1.69))
-            - S::constant(1.9922480620155039)) / S::constant(25.8);
-        let t496: S = (t74 * t474 + t57 * S::constant(-25.7)
-            - t466 * S::constant(0.35000000000000003)) / S::constant(33.8);
-        let t504: S = (t79 * t473 + t55 * S::constant(-7.968992248062012)
-            - t468 * S::constant(0.095)) / S::constant(2.76);
-        let t508: S = t468 * S::constant(0.0025000000000000005);
-        let t510: S = S::constant(1.0) + S::constant(0.05) * t488;
-        let t511: S = S::constant(0.05) * t496;
-        let t512: S = S::constant(0.05) * t504;
-        let t513: S = t397 * t508;
-        let t517: S = t97 * t508;
-        let t535: S = (t107 * t512 + t96 * (S::constant(1.69) * t496)
-            - S::constant(2.0) * t510) / S::constant(25.8);
-        let t542: S = (t113 * t512 + t96 * (S::constant(-25.8) * t510)
-            - S::constant(0.35000000000000003) * t496) / S::constant(33.8);
-        let t549: S = (t118 * t511 + t94 * (S::constant(-7.9999999999999964) * t510)
-            - S::constant(0.095) * t504) / S::constant(2.76);
-        let t553: S = t504 * S::constant(0.005000000000000001);
-        let t555: S = S::constant(1.0) + S::constant(0.1) * t535;
-        let t556: S = S::constant(0.1) * t542;
-        let t557: S = S::constant(0.1) * t549;
-        let t558: S = t404 * t553;
-        let t562: S = t137 * t553;
-        let t611: S = S::constant(0.016666666666666666)
-            * (t557 + S::constant(2.0) * (t474 + t512));
-        let t617: S = S::constant(1.0)
-            + S::constant(0.016666666666666666)
-                * ((t147 * t557 + t136 * (t542 * S::constant(3.38))
-                    - S::constant(2.0) * t555) / S::constant(25.8)
-                    + (S::constant(-0.07751937984496124)
-                        + S::constant(2.0) * (t488 + t535)));
-        let t621: S = (t153 * t557 + t136 * (S::constant(-25.8) * t555)
-            - t542 * S::constant(0.7000000000000001)) / S::constant(33.8)
-            + (t466 + S::constant(2.0) * (t496 + t542));
-        let t622: S = S::constant(0.016666666666666666) * t621;
-        let t626: S = (t158 * t556 + t134 * (S::constant(-7.9999999999999964) * t555)
-            - t549 * S::constant(0.19)) / S::constant(2.76)
-            + (t468 + S::constant(2.0) * (t504 + t549));
-        let t627: S = S::constant(0.016666666666666666) * t626;
-        let t628: S = t419 * t611;
-        let t632: S = t201 * t611;
-        let t651: S = (t211 * t627 + t200 * (t621 * S::constant(0.5633333333333332))
-            - S::constant(2.0) * t617) / S::constant(25.8);
-        let t659: S = (t217 * t627 + t200 * (S::constant(-25.8) * t617)
-            - t621 * S::constant(0.11666666666666667)) / S::constant(33.8);
-        let t667: S = (t222 * t622 + t194 * (S::constant(-7.9999999999999964) * t617)
-            - t626 * S::constant(0.03166666666666666)) / S::constant(2.76);
-        let t674: S = t611 + t626 * S::constant(0.0008333333333333334);
-        let t676: S = t617 + S::constant(0.05) * t651;
-        let t678: S = t622 + S::constant(0.05) * t659;
-        let t680: S = t627 + S::constant(0.05) * t667;
-        let t681: S = t428 * t674;
-        let t685: S = t240 * t674;
-        let t703: S = (t250 * t680 + t239 * (S::constant(33.8) * t678)
-            - S::constant(2.0) * t676) / S::constant(25.8);
-        let t710: S = (t256 * t680 + t239 * (S::constant(-25.8) * t676)
-            - S::constant(7.0) * t678) / S::constant(33.8);
-        let t717: S = (t261 * t678 + t237 * (S::constant(-7.9999999999999964) * t676)
-            - S::constant(1.9) * t680) / S::constant(2.76);
-        let t723: S = t611 + S::constant(0.05) * t680;
-        let t725: S = t617 + S::constant(0.05) * t703;
-        let t727: S = t622 + S::constant(0.05) * t710;
-        let t729: S = t627 + S::constant(0.05) * t717;
-        let t730: S = t437 * t723;
-        let t734: S = t279 * t723;
-        let t752: S = (t289 * t729 + t278 * (S::constant(33.8) * t727)
-            - S::constant(2.0) * t725) / S::constant(25.8);
-        let t759: S = (t295 * t729 + t278 * (S::constant(-25.8) * t725)
-            - S::constant(7.0) * t727) / S::constant(33.8);
-        let t766: S = (t300 * t727 + t276 * (S::constant(-7.9999999999999964) * t725)
-            - S::constant(1.9) * t729) / S::constant(2.76);
-        let t772: S = t611 + S::constant(0.1) * t729;
-        let t774: S = t617 + S::constant(0.1) * t752;
-        let t776: S = t622 + S::constant(0.1) * t759;
-        let t778: S = t627 + S::constant(0.1) * t766;
-        let t779: S = t446 * t772;
-        let t783: S = t318 * t772;
-        let t821: S = S::constant(0.016666666666666666)
-            * (t137 * t555 + t132 * t558 - (t139 * t556 + t134 * t562)
-                + (t10
-                    + S::constant(2.0)
-                        * (t58 * S::constant(0.9961240310077519) - t60 * t473
-                            + (t97 * t510 + t92 * t513 - (t99 * t511 + t94 * t517)))))
-            + S::constant(0.016666666666666666)
-                * (t318 * t774 + t313 * t779 - (t320 * t776 + t315 * t783)
-                    + (t201 * t617 + t188 * t628 - (t203 * t622 + t194 * t632)
-                        + S::constant(2.0)
-                            * (t240 * t676 + t235 * t681 - (t242 * t678 + t237 * t685)
-                                + (t279 * t725 + t274 * t730
-                                    - (t281 * t727 + t276 * t734)))));
-        let t827: S = S::constant(0.016666666666666666)
-            * (t139 * t555 + t132 * t562 + (t137 * t556 + t134 * t558)
-                + (t12
-                    + S::constant(2.0)
-                        * (t60 * S::constant(0.9961240310077519) + t58 * t473
-                            + (t99 * t510 + t92 * t517 + (t97 * t511 + t94 * t513)))))
-            + S::constant(0.016666666666666666)
-                * (t320 * t774 + t313 * t783 + (t318 * t776 + t315 * t779)
-                    + (t203 * t617 + t188 * t632 + (t201 * t622 + t194 * t628)
-                        + S::constant(2.0)
-                            * (t242 * t676 + t235 * t685 + (t240 * t678 + t237 * t681)
-                                + (t281 * t725 + t274 * t734
-                                    + (t279 * t727 + t276 * t730)))));
-        let t833: S = t611
-            + S::constant(0.016666666666666666)
-                * (t778 + (t627 + S::constant(2.0) * (t680 + t729)));
-        let t839: S = t617
-            + S::constant(0.016666666666666666)
-                * ((t328 * t778 + t317 * (S::constant(33.8) * t776)
-                    - S::constant(2.0) * t774) / S::constant(25.8)
-                    + (t651 + S::constant(2.0) * (t703 + t752)));
-        let t845: S = t622
-            + S::constant(0.016666666666666666)
-                * ((t334 * t778 + t317 * (S::constant(-25.8) * t774)
-                    - S::constant(7.0) * t776) / S::constant(33.8)
-                    + (t659 + S::constant(2.0) * (t710 + t759)));
-        let t851: S = t627
-            + S::constant(0.016666666666666666)
-                * ((t339 * t776 + t315 * (S::constant(-7.9999999999999964) * t774)
-                    - S::constant(1.9) * t778) / S::constant(2.76)
-                    + (t667 + S::constant(2.0) * (t717 + t766)));
-        let t853: S = t5 * S::constant(33.8) / S::constant(25.8);
-        let t856: S = t37 / S::constant(2.76);
-        let t858: S = S::constant(0.05) * t853;
-        let t861: S = S::constant(0.05) * t856;
-        let t874: S = (t68 * t861 + t57 * S::constant(33.449999999999996)
-            - S::constant(0.1) * t853) / S::constant(25.8);
-        let t882: S = (t74 * t861 + t57 * (t853 * S::constant(-1.29))
-            - S::constant(6.927514792899409)) / S::constant(33.8);
-        let t891: S = (t53 * S::constant(-7.917159763313606)
-            + t55 * (t853 * S::constant(-0.39999999999999986))
-            - S::constant(0.095) * t856) / S::constant(2.76);
-        let t894: S = S::constant(0.0025000000000000005) * t856;
-        let t895: S = S::constant(0.05) * t874;
-        let t897: S = S::constant(1.0) + S::constant(0.05) * t882;
-        let t898: S = S::constant(0.05) * t891;
-        let t899: S = t397 * t894;
-        let t903: S = t97 * t894;
-        let t921: S = (t107 * t898 + t96 * (S::constant(33.8) * t897)
-            - S::constant(0.1) * t874) / S::constant(25.8);
-        let t928: S = (t113 * t898 + t96 * (t874 * S::constant(-1.29))
-            - S::constant(7.0) * t897) / S::constant(33.8);
-        let t935: S = (t118 * t897 + t94 * (t874 * S::constant(-0.39999999999999986))
-            - S::constant(0.095) * t891) / S::constant(2.76);
-        let t938: S = S::constant(0.005000000000000001) * t891;
-        let t939: S = S::constant(0.1) * t921;
-        let t941: S = S::constant(1.0) + S::constant(0.1) * t928;
-        let t942: S = S::constant(0.1) * t935;
-        let t943: S = t404 * t938;
-        let t947: S = t137 * t938;
-        let t996: S = S::constant(0.016666666666666666)
-            * (t942 + S::constant(2.0) * (t861 + t898));
-        let t1000: S = (t147 * t942 + t136 * (S::constant(33.8) * t941)
-            - t921 * S::constant(0.2)) / S::constant(25.8)
-            + (t853 + S::constant(2.0) * (t874 + t921));
-        let t1001: S = S::constant(0.016666666666666666) * t1000;
-        let t1007: S = S::constant(1.0)
-            + S::constant(0.016666666666666666)
-                * ((t153 * t942 + t136 * (t921 * S::constant(-2.58))
-                    - S::constant(7.0) * t941) / S::constant(33.8)
-                    + (S::constant(-0.20710059171597636)
-                        + S::constant(2.0) * (t882 + t928)));
-        let t1011: S = (t158 * t941 + t134 * (t921 * S::constant(-0.7999999999999997))
-            - S::constant(0.19) * t935) / S::constant(2.76)
-            + (t856 + S::constant(2.0) * (t891 + t935));
-        let t1012: S = S::constant(0.016666666666666666) * t1011;
-        let t1013: S = t419 * t996;
-        let t1017: S = t201 * t996;
-        let t1036: S = (t211 * t1012 + t200 * (S::constant(33.8) * t1007)
-            - t1000 * S::constant(0.03333333333333333)) / S::constant(25.8);
-        let t1044: S = (t217 * t1012 + t200 * (t1000 * S::constant(-0.43))
-            - S::constant(7.0) * t1007) / S::constant(33.8);
-        let t1052: S = (t222 * t1007 + t194 * (t1000 * S::constant(-0.13333333333333328))
-            - S::constant(0.03166666666666666) * t1011) / S::constant(2.76);
-        let t1058: S = t996 + S::constant(0.0008333333333333334) * t1011;
-        let t1060: S = t1001 + S::constant(0.05) * t1036;
-        let t1062: S = t1007 + S::constant(0.05) * t1044;
-        let t1064: S = t1012 + S::constant(0.05) * t1052;
-        let t1065: S = t428 * t1058;
-        let t1069: S = t240 * t1058;
-        let t1087: S = (t250 * t1064 + t239 * (S::constant(33.8) * t1062)
-            - S::constant(2.0) * t1060) / S::constant(25.8);
-        let t1094: S = (t256 * t1064 + t239 * (S::constant(-25.8) * t1060)
-            - S::constant(7.0) * t1062) / S::constant(33.8);
-        let t1101: S = (t261 * t1062 + t237 * (S::constant(-7.9999999999999964) * t1060)
-            - S::constant(1.9) * t1064) / S::constant(2.76);
-        let t1107: S = t996 + S::constant(0.05) * t1064;
-        let t1109: S = t1001 + S::constant(0.05) * t1087;
-        let t1111: S = t1007 + S::constant(0.05) * t1094;
-        let t1113: S = t1012 + S::constant(0.05) * t1101;
-        let t1114: S = t437 * t1107;
-        let t1118: S = t279 * t1107;
-        let t1136: S = (t289 * t1113 + t278 * (S::constant(33.8) * t1111)
-            - S::constant(2.0) * t1109) / S::constant(25.8);
-        let t1143: S = (t295 * t1113 + t278 * (S::constant(-25.8) * t1109)
-            - S::constant(7.0) * t1111) / S::constant(33.8);
-        let t1150: S = (t300 * t1111 + t276 * (S::constant(-7.9999999999999964) * t1109)
-            - S::constant(1.9) * t1113) / S::constant(2.76);
-        let t1156: S = t996 + S::constant(0.1) * t1113;
-        let t1158: S = t1001 + S::constant(0.1) * t1136;
-        let t1160: S = t1007 + S::constant(0.1) * t1143;
-        let t1162: S = t1012 + S::constant(0.1) * t1150;
-        let t1163: S = t446 * t1156;
-        let t1167: S = t318 * t1156;
-        let t1205: S = S::constant(0.016666666666666666)
-            * (t137 * t939 + t132 * t943 - (t139 * t941 + t134 * t947)
-                + (S::constant(2.0)
-                    * (t58 * t858 - t60 * S::constant(0.9896449704142012)
-                        + (t97 * t895 + t92 * t899 - (t99 * t897 + t94 * t903))) - t12))
-            + S::constant(0.016666666666666666)
-                * (t318 * t1158 + t313 * t1163 - (t320 * t1160 + t315 * t1167)
-                    + (t201 * t1001 + t188 * t1013 - (t203 * t1007 + t194 * t1017)
-                        + S::constant(2.0)
-                            * (t240 * t1060 + t235 * t1065
-                                - (t242 * t1062 + t237 * t1069)
-                                + (t279 * t1109 + t274 * t1114
-                                    - (t281 * t1111 + t276 * t1118)))));
-        let t1211: S = S::constant(0.016666666666666666)
-            * (t139 * t939 + t132 * t947 + (t137 * t941 + t134 * t943)
-                + (t10
-                    + S::constant(2.0)
-                        * (t60 * t858 + t58 * S::constant(0.9896449704142012)
-                            + (t99 * t895 + t92 * t903 + (t97 * t897 + t94 * t899)))))
-            + S::constant(0.016666666666666666)
-                * (t320 * t1158 + t313 * t1167 + (t318 * t1160 + t315 * t1163)
-                    + (t203 * t1001 + t188 * t1017 + (t201 * t1007 + t194 * t1013)
-                        + S::constant(2.0)
-                            * (t242 * t1060 + t235 * t1069
-                                + (t240 * t1062 + t237 * t1065)
-                                + (t281 * t1109 + t274 * t1118
-                                    + (t279 * t1111 + t276 * t1114)))));
-        let t1217: S = t996
-            + S::constant(0.016666666666666666)
-                * (t1162 + (t1012 + S::constant(2.0) * (t1064 + t1113)));
-        let t1223: S = t1001
-            + S::constant(0.016666666666666666)
-                * ((t328 * t1162 + t317 * (S::constant(33.8) * t1160)
-                    - S::constant(2.0) * t1158) / S::constant(25.8)
-                    + (t1036 + S::constant(2.0) * (t1087 + t1136)));
-        let t1229: S = t1007
-            + S::constant(0.016666666666666666)
-                * ((t334 * t1162 + t317 * (S::constant(-25.8) * t1158)
-                    - S::constant(7.0) * t1160) / S::constant(33.8)
-                    + (t1044 + S::constant(2.0) * (t1094 + t1143)));
-        let t1235: S = t1012
-            + S::constant(0.016666666666666666)
-                * ((t339 * t1160 + t315 * (S::constant(-7.9999999999999964) * t1158)
-                    - S::constant(1.9) * t1162) / S::constant(2.76)
-                    + (t1052 + S::constant(2.0) * (t1101 + t1150)));
-        let t1236: S = t21 / S::constant(25.8);
-        let t1237: S = t30 / S::constant(33.8);
-        let t1240: S = S::constant(0.05) * t1236;
-        let t1241: S = S::constant(0.05) * t1237;
-        let t1244: S = S::constant(0.05) * t390;
-        let t1248: S = S::constant(0.05) * t58;
-        let t1267: S = (t55 * S::constant(32.63659420289855)
-            + t57 * (S::constant(1.69) * t1237) - S::constant(0.1) * t1236)
-            / S::constant(25.8);
-        let t1275: S = (t53 * S::constant(-24.91195652173913)
-            + t57 * (S::constant(-1.29) * t1236)
-            - S::constant(0.35000000000000003) * t1237) / S::constant(33.8);
-        let t1282: S = (t79 * t1241 + t55 * (S::constant(-0.39999999999999986) * t1236)
-            - S::constant(1.8346014492753622)) / S::constant(2.76);
-        let t1286: S = S::constant(0.05) * t1267;
-        let t1287: S = S::constant(0.05) * t1275;
-        let t1289: S = S::constant(1.0) + S::constant(0.05) * t1282;
-        let t1290: S = t397 * S::constant(0.04827898550724638);
-        let t1294: S = t97 * S::constant(0.04827898550724638);
-        let t1312: S = (t107 * t1289 + t96 * (S::constant(1.69) * t1275)
-            - S::constant(0.1) * t1267) / S::constant(25.8);
-        let t1319: S = (t113 * t1289 + t96 * (S::constant(-1.29) * t1267)
-            - S::constant(0.35000000000000003) * t1275) / S::constant(33.8);
-        let t1326: S = (t118 * t1287 + t94 * (S::constant(-0.39999999999999986) * t1267)
-            - S::constant(1.9) * t1289) / S::constant(2.76);
-        let t1329: S = S::constant(0.1) * t1289;
-        let t1330: S = S::constant(0.1) * t1312;
-        let t1331: S = S::constant(0.1) * t1319;
-        let t1333: S = S::constant(1.0) + S::constant(0.1) * t1326;
-        let t1334: S = t404 * t1329;
-        let t1338: S = t137 * t1329;
-        let t1383: S = S::constant(0.016666666666666666)
-            * (t1333
-                + (S::constant(1.0)
-                    + S::constant(2.0) * (S::constant(0.9655797101449275) + t1289)));
-        let t1387: S = (t147 * t1333 + t136 * (S::constant(3.38) * t1319)
-            - S::constant(0.2) * t1312) / S::constant(25.8)
-            + (t1236 + S::constant(2.0) * (t1267 + t1312));
-        let t1388: S = S::constant(0.016666666666666666) * t1387;
-        let t1392: S = (t153 * t1333 + t136 * (S::constant(-2.58) * t1312)
-            - S::constant(0.7000000000000001) * t1319) / S::constant(33.8)
-            + (t1237 + S::constant(2.0) * (t1275 + t1319));
-        let t1393: S = S::constant(0.016666666666666666) * t1392;
-        let t1399: S = S::constant(1.0)
-            + S::constant(0.016666666666666666)
-                * ((t158 * t1331 + t134 * (S::constant(-0.7999999999999997) * t1312)
-                    - S::constant(1.9) * t1333) / S::constant(2.76)
-                    + (S::constant(-0.6884057971014493)
-                        + S::constant(2.0) * (t1282 + t1326)));
-        let t1400: S = t419 * t1383;
-        let t1404: S = t201 * t1383;
-        let t1422: S = (t211 * t1399 + t200 * (S::constant(0.5633333333333332) * t1392)
-            - S::constant(0.03333333333333333) * t1387) / S::constant(25.8);
-        let t1429: S = (t217 * t1399 + t200 * (S::constant(-0.43) * t1387)
-            - S::constant(0.11666666666666667) * t1392) / S::constant(33.8);
-        let t1436: S = (t222 * t1393 + t194 * (S::constant(-0.13333333333333328) * t1387)
-            - S::constant(1.9) * t1399) / S::constant(2.76);
-        let t1442: S = t1383 + S::constant(0.05) * t1399;
-        let t1444: S = t1388 + S::constant(0.05) * t1422;
-        let t1446: S = t1393 + S::constant(0.05) * t1429;
-        let t1448: S = t1399 + S::constant(0.05) * t1436;
-        let t1449: S = t428 * t1442;
-        let t1453: S = t240 * t1442;
-        let t1471: S = (t250 * t1448 + t239 * (S::constant(33.8) * t1446)
-            - S::constant(2.0) * t1444) / S::constant(25.8);
-        let t1478: S = (t256 * t1448 + t239 * (S::constant(-25.8) * t1444)
-            - S::constant(7.0) * t1446) / S::constant(33.8);
-        let t1485: S = (t261 * t1446 + t237 * (S::constant(-7.9999999999999964) * t1444)
-            - S::constant(1.9) * t1448) / S::constant(2.76);
-        let t1491: S = t1383 + S::constant(0.05) * t1448;
-        let t1493: S = t1388 + S::constant(0.05) * t1471;
-        let t1495: S = t1393 + S::constant(0.05) * t1478;
-        let t1497: S = t1399 + S::constant(0.05) * t1485;
-        let t1498: S = t437 * t1491;
-        let t1502: S = t279 * t1491;
-        let t1520: S = (t289 * t1497 + t278 * (S::constant(33.8) * t1495)
-            - S::constant(2.0) * t1493) / S::constant(25.8);
-        let t1527: S = (t295 * t1497 + t278 * (S::constant(-25.8) * t1493)
-            - S::constant(7.0) * t1495) / S::constant(33.8);
-        let t1534: S = (t300 * t1495 + t276 * (S::constant(-7.9999999999999964) * t1493)
-            - S::constant(1.9) * t1497) / S::constant(2.76);
-        let t1540: S = t1383 + S::constant(0.1) * t1497;
-        let t1542: S = t1388 + S::constant(0.1) * t1520;
-        let t1544: S = t1393 + S::constant(0.1) * t1527;
-        let t1546: S = t1399 + S::constant(0.1) * t1534;
-        let t1547: S = t446 * t1540;
-        let t1551: S = t318 * t1540;
-        let t1589: S = S::constant(0.016666666666666666)
-            * (t137 * t1330 + t132 * t1334 - (t139 * t1331 + t134 * t1338)
-                + S::constant(2.0)
-                    * (t58 * t1240 + t53 * t1244 - (t60 * t1241 + t55 * t1248)
-                        + (t97 * t1286 + t92 * t1290 - (t99 * t1287 + t94 * t1294))))
-            + S::constant(0.016666666666666666)
-                * (t318 * t1542 + t313 * t1547 - (t320 * t1544 + t315 * t1551)
-                    + (t201 * t1388 + t188 * t1400 - (t203 * t1393 + t194 * t1404)
-                        + S::constant(2.0)
-                            * (t240 * t1444 + t235 * t1449
-                                - (t242 * t1446 + t237 * t1453)
-                                + (t279 * t1493 + t274 * t1498
-                                    - (t281 * t1495 + t276 * t1502)))));
-        let t1595: S = S::constant(0.016666666666666666)
-            * (t139 * t1330 + t132 * t1338 + (t137 * t1331 + t134 * t1334)
-                + S::constant(2.0)
-                    * (t60 * t1240 + t53 * t1248 + (t58 * t1241 + t55 * t1244)
-                        + (t99 * t1286 + t92 * t1294 + (t97 * t1287 + t94 * t1290))))
-            + S::constant(0.016666666666666666)
-                * (t320 * t1542 + t313 * t1551 + (t318 * t1544 + t315 * t1547)
-                    + (t203 * t1388 + t188 * t1404 + (t201 * t1393 + t194 * t1400)
-                        + S::constant(2.0)
-                            * (t242 * t1444 + t235 * t1453
-                                + (t240 * t1446 + t237 * t1449)
-                                + (t281 * t1493 + t274 * t1502
-                                    + (t279 * t1495 + t276 * t1498)))));
-        let t1601: S = t1383
-            + S::constant(0.016666666666666666)
-                * (t1546 + (t1399 + S::constant(2.0) * (t1448 + t1497)));
-        let t1607: S = t1388
-            + S::constant(0.016666666666666666)
-                * ((t328 * t1546 + t317 * (S::constant(33.8) * t1544)
-                    - S::constant(2.0) * t1542) / S::constant(25.8)
-                    + (t1422 + S::constant(2.0) * (t1471 + t1520)));
-        let t1613: S = t1393
-            + S::constant(0.016666666666666666)
-                * ((t334 * t1546 + t317 * (S::constant(-25.8) * t1542)
-                    - S::constant(7.0) * t1544) / S::constant(33.8)
-                    + (t1429 + S::constant(2.0) * (t1478 + t1527)));
-        let t1619: S = t1399
-            + S::constant(0.016666666666666666)
-                * ((t339 * t1544 + t315 * (S::constant(-7.9999999999999964) * t1542)
-                    - S::constant(1.9) * t1546) / S::constant(2.76)
-                    + (t1436 + S::constant(2.0) * (t1485 + t1534)));
-        let t1628: S = t57 * S::constant(-0.05) / S::constant(33.8);
-        let t1631: S = t55 * S::constant(-0.015503875968992241) / S::constant(2.76);
-        let t1636: S = S::constant(0.05) * t1628;
-        let t1637: S = S::constant(0.05) * t1631;
-        let t1651: S = (S::constant(1.0)
-            + (t107 * t1637 + t96 * (S::constant(1.69) * t1628))
-            - S::constant(0.0038609458566191933)) / S::constant(25.8);
-        let t1658: S = (t113 * t1637 + t96 * S::constant(-0.0498062015503876)
-            - S::constant(0.35000000000000003) * t1628) / S::constant(33.8);
-        let t1665: S = (t118 * t1636 + t94 * S::constant(-0.015443783426476766)
-            - S::constant(0.095) * t1631) / S::constant(2.76);
-        let t1668: S = S::constant(0.005000000000000001) * t1631;
-        let t1669: S = S::constant(0.1) * t1651;
-        let t1670: S = S::constant(0.1) * t1658;
-        let t1671: S = S::constant(0.1) * t1665;
-        let t1672: S = t404 * t1668;
-        let t1676: S = t137 * t1668;
-        let t1720: S = S::constant(0.016666666666666666)
-            * (t1671 + S::constant(0.1) * t1631);
-        let t1724: S = (S::constant(1.0)
-            + (t147 * t1671 + t136 * (S::constant(3.38) * t1658))
-            - S::constant(0.2) * t1651) / S::constant(25.8)
-            + (S::constant(0.03875968992248062)
-                + S::constant(2.0) * (S::constant(0.03860945856619193) + t1651));
-        let t1725: S = S::constant(0.016666666666666666) * t1724;
-        let t1728: S = (t153 * t1671 + t136 * (S::constant(-2.58) * t1651)
-            - S::constant(0.7000000000000001) * t1658) / S::constant(33.8)
-            + S::constant(2.0) * (t1628 + t1658);
-        let t1729: S = S::constant(0.016666666666666666) * t1728;
-        let t1732: S = (t158 * t1670 + t134 * (S::constant(-0.7999999999999997) * t1651)
-            - S::constant(0.19) * t1665) / S::constant(2.76)
-            + S::constant(2.0) * (t1631 + t1665);
-        let t1733: S = S::constant(0.016666666666666666) * t1732;
-        let t1734: S = t419 * t1720;
-        let t1738: S = t201 * t1720;
-        let t1757: S = (S::constant(1.0)
-            + (t211 * t1733 + t200 * (S::constant(0.5633333333333332) * t1728))
-            - S::constant(0.03333333333333333) * t1724) / S::constant(25.8);
-        let t1764: S = (t217 * t1733 + t200 * (S::constant(-0.43) * t1724)
-            - S::constant(0.11666666666666667) * t1728) / S::constant(33.8);
-        let t1771: S = (t222 * t1729 + t194 * (S::constant(-0.13333333333333328) * t1724)
-            - S::constant(0.03166666666666666) * t1732) / S::constant(2.76);
-        let t1777: S = t1720 + S::constant(0.0008333333333333334) * t1732;
-        let t1779: S = t1725 + S::constant(0.05) * t1757;
-        let t1781: S = t1729 + S::constant(0.05) * t1764;
-        let t1783: S = t1733 + S::constant(0.05) * t1771;
-        let t1784: S = t428 * t1777;
-        let t1788: S = t240 * t1777;
-        let t1807: S = (S::constant(1.0)
-            + (t250 * t1783 + t239 * (S::constant(33.8) * t1781))
-            - S::constant(2.0) * t1779) / S::constant(25.8);
-        let t1814: S = (t256 * t1783 + t239 * (S::constant(-25.8) * t1779)
-            - S::constant(7.0) * t1781) / S::constant(33.8);
-        let t1821: S = (t261 * t1781 + t237 * (S::constant(-7.9999999999999964) * t1779)
-            - S::constant(1.9) * t1783) / S::constant(2.76);
-        let t1827: S = t1720 + S::constant(0.05) * t1783;
-        let t1829: S = t1725 + S::constant(0.05) * t1807;
-        let t1831: S = t1729 + S::constant(0.05) * t1814;
-        let t1833: S = t1733 + S::constant(0.05) * t1821;
-        let t1834: S = t437 * t1827;
-        let t1838: S = t279 * t1827;
-        let t1857: S = (S::constant(1.0)
-            + (t289 * t1833 + t278 * (S::constant(33.8) * t1831))
-            - S::constant(2.0) * t1829) / S::constant(25.8);
-        let t1864: S = (t295 * t1833 + t278 * (S::constant(-25.8) * t1829)
-            - S::constant(7.0) * t1831) / S::constant(33.8);
-        let t1871: S = (t300 * t1831 + t276 * (S::constant(-7.9999999999999964) * t1829)
-            - S::constant(1.9) * t1833) / S::constant(2.76);
-        let t1877: S = t1720 + S::constant(0.1) * t1833;
-        let t1879: S = t1725 + S::constant(0.1) * t1857;
-        let t1881: S = t1729 + S::constant(0.1) * t1864;
-        let t1883: S = t1733 + S::constant(0.1) * t1871;
-        let t1884: S = t446 * t1877;
-        let t1888: S = t318 * t1877;
-        let t1927: S = S::constant(0.016666666666666666)
-            * (t137 * t1669 + t132 * t1672 - (t139 * t1670 + t134 * t1676)
-                + S::constant(2.0)
-                    * (t58 * S::constant(0.001937984496124031)
-                        + (t97 * S::constant(0.0019304729283095966) - t99 * t1636)))
-            + S::constant(0.016666666666666666)
-                * (t318 * t1879 + t313 * t1884 - (t320 * t1881 + t315 * t1888)
-                    + (t201 * t1725 + t188 * t1734 - (t203 * t1729 + t194 * t1738)
-                        + S::constant(2.0)
-                            * (t240 * t1779 + t235 * t1784
-                                - (t242 * t1781 + t237 * t1788)
-                                + (t279 * t1829 + t274 * t1834
-                                    - (t281 * t1831 + t276 * t1838)))));
-        let t1933: S = S::constant(0.016666666666666666)
-            * (t139 * t1669 + t132 * t1676 + (t137 * t1670 + t134 * t1672)
-                + S::constant(2.0)
-                    * (t60 * S::constant(0.001937984496124031)
-                        + (t99 * S::constant(0.0019304729283095966) + t97 * t1636)))
-            + S::constant(0.016666666666666666)
-                * (t320 * t1879 + t313 * t1888 + (t318 * t1881 + t315 * t1884)
-                    + (t203 * t1725 + t188 * t1738 + (t201 * t1729 + t194 * t1734)
-                        + S::constant(2.0)
-                            * (t242 * t1779 + t235 * t1788
-                                + (t240 * t1781 + t237 * t1784)
-                                + (t281 * t1829 + t274 * t1838
-                                    + (t279 * t1831 + t276 * t1834)))));
-        let t1939: S = t1720
-            + S::constant(0.016666666666666666)
-                * (t1883 + (t1733 + S::constant(2.0) * (t1783 + t1833)));
-        let t1945: S = t1725
-            + S::constant(0.016666666666666666)
-                * ((S::constant(1.0)
-                    + (t328 * t1883 + t317 * (S::constant(33.8) * t1881))
-                    - S::constant(2.0) * t1879) / S::constant(25.8)
-                    + (t1757 + S::constant(2.0) * (t1807 + t1857)));
-        let t1951: S = t1729
-            + S::constant(0.016666666666666666)
-                * ((t334 * t1883 + t317 * (S::constant(-25.8) * t1879)
-                    - S::constant(7.0) * t1881) / S::constant(33.8)
-                    + (t1764 + S::constant(2.0) * (t1814 + t1864)));
-        let t1957: S = t1733
-            + S::constant(0.016666666666666666)
-                * ((t339 * t1881 + t315 * (S::constant(-7.9999999999999964) * t1879)
-                    - S::constant(1.9) * t1883) / S::constant(2.76)
-                    + (t1771 + S::constant(2.0) * (t1821 + t1871)));
-        let t1962: S = t55 * S::constant(0.6123188405797102) / S::constant(25.8);
-        let t1965: S = t53 * S::constant(-0.4673913043478262) / S::constant(33.8);
-        let t1969: S = S::constant(0.05) * t1962;
-        let t1970: S = S::constant(0.05) * t1965;
-        let t1972: S = t397 * S::constant(0.0009057971014492756);
-        let t1976: S = t97 * S::constant(0.0009057971014492756);
-        let t1995: S = (t94 * S::constant(0.5912426486032346)
-            + t96 * (S::constant(1.69) * t1965) - S::constant(0.1) * t1962)
-            / S::constant(25.8);
-        let t2003: S = (t92 * S::constant(-0.4513035601764336)
-            + t96 * (S::constant(-1.29) * t1962)
-            - S::constant(0.35000000000000003) * t1965) / S::constant(33.8);
-        let t2011: S = (S::constant(1.0)
-            + (t118 * t1970 + t94 * (S::constant(-0.39999999999999986) * t1962))
-            - S::constant(0.03323553350136526)) / S::constant(2.76);
-        let t2015: S = S::constant(0.1) * t1995;
-        let t2016: S = S::constant(0.1) * t2003;
-        let t2017: S = S::constant(0.1) * t2011;
-        let t2018: S = t404 * S::constant(0.001749238605335014);
-        let t2022: S = t137 * S::constant(0.001749238605335014);
-        let t2065: S = S::constant(0.016666666666666666)
-            * (t2017 + S::constant(0.0712166561646713));
-        let t2068: S = (t147 * t2017 + t136 * (S::constant(3.38) * t2003)
-            - S::constant(0.2) * t1995) / S::constant(25.8)
-            + S::constant(2.0) * (t1962 + t1995);
-        let t2069: S = S::constant(0.016666666666666666) * t2068;
-        let t2072: S = (t153 * t2017 + t136 * (S::constant(-2.58) * t1995)
-            - S::constant(0.7000000000000001) * t2003) / S::constant(33.8)
-            + S::constant(2.0) * (t1965 + t2003);
-        let t2073: S = S::constant(0.016666666666666666) * t2072;
-        let t2077: S = (S::constant(1.0)
-            + (t158 * t2016 + t134 * (S::constant(-0.7999999999999997) * t1995))
-            - S::constant(0.19) * t2011) / S::constant(2.76)
-            + (S::constant(0.3623188405797102)
-                + S::constant(2.0) * (S::constant(0.34984772106700274) + t2011));
-        let t2078: S = S::constant(0.016666666666666666) * t2077;
-        let t2079: S = t419 * t2065;
-        let t2083: S = t201 * t2065;
-        let t2101: S = (t211 * t2078 + t200 * (S::constant(0.5633333333333332) * t2072)
-            - S::constant(0.03333333333333333) * t2068) / S::constant(25.8);
-        let t2108: S = (t217 * t2078 + t200 * (S::constant(-0.43) * t2068)
-            - S::constant(0.11666666666666667) * t2072) / S::constant(33.8);
-        let t2116: S = (S::constant(1.0)
-            + (t222 * t2073 + t194 * (S::constant(-0.13333333333333328) * t2068))
-            - S::constant(0.03166666666666666) * t2077) / S::constant(2.76);
-        let t2122: S = t2065 + S::constant(0.0008333333333333334) * t2077;
-        let t2124: S = t2069 + S::constant(0.05) * t2101;
-        let t2126: S = t2073 + S::constant(0.05) * t2108;
-        let t2128: S = t2078 + S::constant(0.05) * t2116;
-        let t2129: S = t428 * t2122;
-        let t2133: S = t240 * t2122;
-        let t2151: S = (t250 * t2128 + t239 * (S::constant(33.8) * t2126)
-            - S::constant(2.0) * t2124) / S::constant(25.8);
-        let t2158: S = (t256 * t2128 + t239 * (S::constant(-25.8) * t2124)
-            - S::constant(7.0) * t2126) / S::constant(33.8);
-        let t2166: S = (S::constant(1.0)
-            + (t261 * t2126 + t237 * (S::constant(-7.9999999999999964) * t2124))
-            - S::constant(1.9) * t2128) / S::constant(2.76);
-        let t2172: S = t2065 + S::constant(0.05) * t2128;
-        let t2174: S = t2069 + S::constant(0.05) * t2151;
-        let t2176: S = t2073 + S::constant(0.05) * t2158;
-        let t2178: S = t2078 + S::constant(0.05) * t2166;
-        let t2179: S = t437 * t2172;
-        let t2183: S = t279 * t2172;
-        let t2201: S = (t289 * t2178 + t278 * (S::constant(33.8) * t2176)
-            - S::constant(2.0) * t2174) / S::constant(25.8);
-        let t2208: S = (t295 * t2178 + t278 * (S::constant(-25.8) * t2174)
-            - S::constant(7.0) * t2176) / S::constant(33.8);
-        let t2216: S = (S::constant(1.0)
-            + (t300 * t2176 + t276 * (S::constant(-7.9999999999999964) * t2174))
-            - S::constant(1.9) * t2178) / S::constant(2.76);
-        let t2222: S = t2065 + S::constant(0.1) * t2178;
-        let t2224: S = t2069 + S::constant(0.1) * t2201;
-        let t2226: S = t2073 + S::constant(0.1) * t2208;
-        let t2228: S = t2078 + S::constant(0.1) * t2216;
-        let t2229: S = t446 * t2222;
-        let t2233: S = t318 * t2222;
-        let t2272: S = S::constant(0.016666666666666666)
-            * (t137 * t2015 + t132 * t2018 - (t139 * t2016 + t134 * t2022)
-                + S::constant(2.0)
-                    * (t97 * t1969 + t92 * t1972 - (t99 * t1970 + t94 * t1976)))
-            + S::constant(0.016666666666666666)
-                * (t318 * t2224 + t313 * t2229 - (t320 * t2226 + t315 * t2233)
-                    + (t201 * t2069 + t188 * t2079 - (t203 * t2073 + t194 * t2083)
-                        + S::constant(2.0)
-                            * (t240 * t2124 + t235 * t2129
-                                - (t242 * t2126 + t237 * t2133)
-                                + (t279 * t2174 + t274 * t2179
-                                    - (t281 * t2176 + t276 * t2183)))));
-        let t2278: S = S::constant(0.016666666666666666)
-            * (t139 * t2015 + t132 * t2022 + (t137 * t2016 + t134 * t2018)
-                + S::constant(2.0)
-                    * (t99 * t1969 + t92 * t1976 + (t97 * t1970 + t94 * t1972)))
-            + S::constant(0.016666666666666666)
-                * (t320 * t2224 + t313 * t2233 + (t318 * t2226 + t315 * t2229)
-                    + (t203 * t2069 + t188 * t2083 + (t201 * t2073 + t194 * t2079)
-                        + S::constant(2.0)
-                            * (t242 * t2124 + t235 * t2133
-                                + (t240 * t2126 + t237 * t2129)
-                                + (t281 * t2174 + t274 * t2183
-                                    + (t279 * t2176 + t276 * t2179)))));
-        let t2284: S = t2065
-            + S::constant(0.016666666666666666)
-                * (t2228 + (t2078 + S::constant(2.0) * (t2128 + t2178)));
-        let t2290: S = t2069
-            + S::constant(0.016666666666666666)
-                * ((t328 * t2228 + t317 * (S::constant(33.8) * t2226)
-                    - S::constant(2.0) * t2224) / S::constant(25.8)
-                    + (t2101 + S::constant(2.0) * (t2151 + t2201)));
-        let t2296: S = t2073
-            + S::constant(0.016666666666666666)
-                * ((t334 * t2228 + t317 * (S::constant(-25.8) * t2224)
-                    - S::constant(7.0) * t2226) / S::constant(33.8)
-                    + (t2108 + S::constant(2.0) * (t2158 + t2208)));
-        let t2302: S = t2078
-            + S::constant(0.016666666666666666)
-                * ((S::constant(1.0)
-                    + (t339 * t2226 + t315 * (S::constant(-7.9999999999999964) * t2224))
-                    - S::constant(1.9) * t2228) / S::constant(2.76)
-                    + (t2116 + S::constant(2.0) * (t2166 + t2216)));
-        (
-            [t350, t356, t362, t368, t374, t380],
-            [
-                t456,
-                t821,
-                t1205,
-                t1589,
-                t462,
-                t827,
-                t1211,
-                t1595,
-                t833,
-                t1217,
-                t1601,
-                t839,
-                t1223,
-                t1607,
-                t845,
-                t1229,
-                t1613,
-                t851,
-                t1235,
-                t1619,
-                t1927,
-                t2272,
-                t1933,
-                t2278,
-                t1939,
-                t2284,
-                t1945,
-                t2290,
-                t1951,
-                t2296,
-                t1957,
-                t2302,
-            ],
-        )
-    }
-    ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn observe<S: ::mpc_runtime::Scalar>(
-        x: &[S; 6usize],
-        p: &[S; 2usize],
-    ) -> ([S; 3usize], [S; 0usize]) {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        let t5: S = x[5];
-        ([t0, t1, t5], [])
-    }
-    /// The observed quantities alone (what the objective needs).
-    #[allow(unused_variables, clippy::all)]
-    #[inline]
-    pub fn observed<S: ::mpc_runtime::Scalar>(
-        x: &[S; 6usize],
-        p: &[S; 2usize],
-    ) -> [S; 3usize] {
-        let t0: S = x[0];
-        let t1: S = x[1];
-        let t5: S = x[5];
-        [t0, t1, t5]
-    }
-}
-impl<T> ::mpc_runtime::mpc::Model for Vessel<T> {
-    const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
-        name: "Vessel",
-        states: &["x", "y", "psi", "u", "v", "r"],
-        inputs: &["tau_u", "tau_r"],
-        params: &["cx", "cy"],
-        outputs: &[],
-        prediction: 25usize,
-        control: 3usize,
-        reference: &[
-            ::mpc_runtime::mpc::Quantity::State(0usize),
-            ::mpc_runtime::mpc::Quantity::State(1usize),
-        ],
-        track: &[
-            (::mpc_runtime::mpc::Quantity::State(0usize), 10f64),
-            (::mpc_runtime::mpc::Quantity::State(1usize), 10f64),
-        ],
-        terminal: &[],
-        input_weight: &[0.001f64, 0.01f64],
-        input_rate_weight: &[0f64, 0f64],
-        bounds: &[
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
-                lower: ::mpc_runtime::mpc::Limit::Constant(-2f64),
-                upper: ::mpc_runtime::mpc::Limit::Constant(4f64),
-                soft: None,
-            },
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
-                lower: ::mpc_runtime::mpc::Limit::Constant(-0.5f64),
-                upper: ::mpc_runtime::mpc::Limit::Constant(0.5f64),
-                soft: None,
-            },
-            ::mpc_runtime::mpc::Bound {
-                quantity: ::mpc_runtime::mpc::Quantity::State(5usize),
-                lower: ::mpc_runtime::mpc::Limit::Constant(-0.3f64),
-                upper: ::mpc_runtime::mpc::Limit::Constant(0.3f64),
-                soft: Some(100f64),
-            },
-        ],
-        penalties: &[],
-        arrays: &[],
-        mode: ::mpc_runtime::mpc::Mode::Rti,
-        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
-    };
-    fn step_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]) {
-        let x: [S; 6usize] = ::core::array::from_fn(|i| x[i]);
-        let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
-        let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
-        next.copy_from_slice(&Vessel::step(&x, &u, &p));
-    }
-    fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
-        let x: [S; 6usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
-        y.copy_from_slice(&Vessel::outputs(&x, &p));
-    }
-    #[allow(unused_variables)]
-    fn penalty<S: ::mpc_runtime::Scalar>(j: usize, x: &[S], p: &[S], entry: &[S]) -> S {
-        let x: [S; 6usize] = ::core::array::from_fn(|i| x[i]);
-        let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
-        panic!("{} has no penalty {j}", "Vessel")
-    }
-}
 ///The kernels of [`Vessel`]'s problem and their workspace.
 #[derive(Clone, Debug)]
 struct VesselKernels<T> {
@@ -1325,423 +81,1445 @@ struct VesselKernels<T> {
     hsum: [[T; 6usize]; 6usize],
     gsum: [T; 6usize],
 }
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for VesselKernels<T> {
-    fn default() -> Self {
-        Self {
-            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 26usize],
-            jac: [[<T as ::mpc_runtime::Real>::ZERO; 32usize]; 25usize],
-            obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 25usize],
-            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 25usize],
-            offset: [<T as ::mpc_runtime::Real>::ZERO; 50usize],
-            sens: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
-            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
-            gsum: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
-        }
-    }
-}
 #[allow(clippy::all, unused_variables, unused_mut)]
-impl<
-    T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-> ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 56usize, 50usize>
-for VesselKernels<T> {
-    type State = VesselState<T>;
-    type Reference = VesselReference<T>;
-    type Params = VesselParams<T>;
-    type States = [[T; 6usize]; 25usize];
-    const LINEARIZATION_OPERATIONS: usize = Vessel::GENERATED_OPERATIONS;
-    const GRADIENT_OPERATIONS: usize = Vessel::GRADIENT_OPERATIONS;
-    const OBJECTIVE_OPERATIONS: usize = Vessel::OBJECTIVE_OPERATIONS;
-    fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 56usize, 50usize>) {
-        for k in 0..25usize {
-            let (v, r) = (6usize + 0usize + k, 0usize + k);
-            qp.h[v][v] = T::constant(2.0);
-            qp.g[v] = T::constant(100.0);
-            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            qp.a[r][v] = T::constant(1.0);
+const _: () = {
+    impl<S: Copy> VesselState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 6usize] {
+            [self.x, self.y, self.psi, self.u, self.v, self.r]
         }
-        for k in 0..25usize {
-            let (v, r) = (6usize + 25usize + k, 25usize + k);
-            qp.h[v][v] = T::constant(2.0);
-            qp.g[v] = T::constant(100.0);
-            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-            qp.a[r][v] = T::constant(-1.0);
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 6usize]) -> Self {
+            Self {
+                x: values[0usize],
+                y: values[1usize],
+                psi: values[2usize],
+                u: values[3usize],
+                v: values[4usize],
+                r: values[5usize],
+            }
         }
     }
-    fn check(
-        state: &VesselState<T>,
-        reference: &VesselReference<T>,
-        params: &VesselParams<T>,
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
-        use ::mpc_runtime::mpc::{Argument, SolveError};
-        let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
-        if !finite(&state.to_array()) {
-            return Err(SolveError::NonFinite(Argument::State));
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 6usize> for VesselState<S> {
+        fn to_array(&self) -> [S; 6usize] {
+            VesselState::to_array(self)
         }
-        if !reference.track.iter().all(|r| finite(r))
-            || !finite(&reference.input.to_array())
-        {
-            return Err(SolveError::NonFinite(Argument::Reference));
+        fn from_array(values: [S; 6usize]) -> Self {
+            VesselState::from_array(values)
         }
-        if !finite(&reference.previous_input.to_array()) {
-            return Err(SolveError::NonFinite(Argument::PreviousInput));
-        }
-        if !params.is_finite() {
-            return Err(SolveError::NonFinite(Argument::Params));
-        }
-        Ok(())
     }
-    #[inline(always)]
-    fn linearize(
-        &mut self,
-        moves: &[[T; 2usize]; 3usize],
-        state: &VesselState<T>,
-        reference: &VesselReference<T>,
-        params: &VesselParams<T>,
-    ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+    impl<S: Copy> VesselInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 2usize] {
+            [self.tau_u, self.tau_r]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 2usize]) -> Self {
+            Self {
+                tau_u: values[0usize],
+                tau_r: values[1usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for VesselInput<S> {
+        fn to_array(&self) -> [S; 2usize] {
+            VesselInput::to_array(self)
+        }
+        fn from_array(values: [S; 2usize]) -> Self {
+            VesselInput::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for VesselParams<S> {
+        fn default() -> Self {
+            Self {
+                cx: S::default(),
+                cy: S::default(),
+            }
+        }
+    }
+    impl<S: Copy> VesselParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 2usize] {
+            [self.cx, self.cy]
+        }
+    }
+    impl<S: Copy + Default> VesselParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 2usize]) -> Self {
+            Self {
+                cx: values[0usize],
+                cy: values[1usize],
+            }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> VesselParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for VesselReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 2usize]; 25usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> VesselReference<S> {
+        /// The same reference row at every stage.
+        pub fn constant(row: [S; 2usize]) -> Self {
+            Self {
+                track: [row; 25usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl Vessel {
+        /// Number of states.
+        pub const STATES: usize = 6usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 2usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 2usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 25usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 3usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 2usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 0usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 50usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 56usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 50usize;
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 6usize],
+            u: &[S; 2usize],
+            p: &[S; 2usize],
+        ) -> [S; 6usize] {
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t4: S = x[4];
+            let t5: S = x[5];
+            let t10: S = ::mpc_runtime::Scalar::cos(t2);
+            let t12: S = ::mpc_runtime::Scalar::sin(t2);
+            let t15: S = p[0] + (t3 * t10 - t4 * t12);
+            let t19: S = p[1] + (t3 * t12 + t4 * t10);
+            let t28: S = (u[0] + t5 * (t4 * S::constant(33.8)) - t3 * S::constant(2.0))
+                / S::constant(25.8);
+            let t35: S = (t5 * (t3 * S::constant(-25.8)) - t4 * S::constant(7.0))
+                / S::constant(33.8);
+            let t44: S = (u[1] + t4 * (t3 * S::constant(-7.9999999999999964))
+                - t5 * S::constant(1.9)) / S::constant(2.76);
+            [t15, t19, t5, t28, t35, t44]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 6usize],
+            u: &[S; 2usize],
+            p: &[S; 2usize],
+        ) -> [S; 6usize] {
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t4: S = x[4];
+            let t5: S = x[5];
+            let t6: S = u[0];
+            let t7: S = u[1];
+            let t8: S = p[0];
+            let t9: S = p[1];
+            let t10: S = ::mpc_runtime::Scalar::cos(t2);
+            let t12: S = ::mpc_runtime::Scalar::sin(t2);
+            let t28: S = (t6 + t5 * (t4 * S::constant(33.8)) - t3 * S::constant(2.0))
+                / S::constant(25.8);
+            let t35: S = (t5 * (t3 * S::constant(-25.8)) - t4 * S::constant(7.0))
+                / S::constant(33.8);
+            let t44: S = (t7 + t4 * (t3 * S::constant(-7.9999999999999964))
+                - t5 * S::constant(1.9)) / S::constant(2.76);
+            let t51: S = t2 + t5 * S::constant(0.05);
+            let t53: S = t3 + t28 * S::constant(0.05);
+            let t55: S = t4 + t35 * S::constant(0.05);
+            let t57: S = t5 + t44 * S::constant(0.05);
+            let t58: S = ::mpc_runtime::Scalar::cos(t51);
+            let t60: S = ::mpc_runtime::Scalar::sin(t51);
+            let t73: S = (t6 + t57 * (S::constant(33.8) * t55) - S::constant(2.0) * t53)
+                / S::constant(25.8);
+            let t78: S = (t57 * (S::constant(-25.8) * t53) - S::constant(7.0) * t55)
+                / S::constant(33.8);
+            let t84: S = (t7 + t55 * (S::constant(-7.9999999999999964) * t53)
+                - S::constant(1.9) * t57) / S::constant(2.76);
+            let t90: S = t2 + S::constant(0.05) * t57;
+            let t92: S = t3 + S::constant(0.05) * t73;
+            let t94: S = t4 + S::constant(0.05) * t78;
+            let t96: S = t5 + S::constant(0.05) * t84;
+            let t97: S = ::mpc_runtime::Scalar::cos(t90);
+            let t99: S = ::mpc_runtime::Scalar::sin(t90);
+            let t112: S = (t6 + t96 * (S::constant(33.8) * t94) - S::constant(2.0) * t92)
+                / S::constant(25.8);
+            let t117: S = (t96 * (S::constant(-25.8) * t92) - S::constant(7.0) * t94)
+                / S::constant(33.8);
+            let t123: S = (t7 + t94 * (S::constant(-7.9999999999999964) * t92)
+                - S::constant(1.9) * t96) / S::constant(2.76);
+            let t130: S = t2 + t96 * S::constant(0.1);
+            let t132: S = t3 + t112 * S::constant(0.1);
+            let t134: S = t4 + t117 * S::constant(0.1);
+            let t136: S = t5 + t123 * S::constant(0.1);
+            let t137: S = ::mpc_runtime::Scalar::cos(t130);
+            let t139: S = ::mpc_runtime::Scalar::sin(t130);
+            let t182: S = t2
+                + S::constant(0.016666666666666666)
+                    * (t136 + (t5 + S::constant(2.0) * (t57 + t96)));
+            let t188: S = t3
+                + S::constant(0.016666666666666666)
+                    * ((t6 + t136 * (S::constant(33.8) * t134) - S::constant(2.0) * t132)
+                        / S::constant(25.8) + (t28 + S::constant(2.0) * (t73 + t112)));
+            let t194: S = t4
+                + S::constant(0.016666666666666666)
+                    * ((t136 * (S::constant(-25.8) * t132) - S::constant(7.0) * t134)
+                        / S::constant(33.8) + (t35 + S::constant(2.0) * (t78 + t117)));
+            let t200: S = t5
+                + S::constant(0.016666666666666666)
+                    * ((t7 + t134 * (S::constant(-7.9999999999999964) * t132)
+                        - S::constant(1.9) * t136) / S::constant(2.76)
+                        + (t44 + S::constant(2.0) * (t84 + t123)));
+            let t201: S = ::mpc_runtime::Scalar::cos(t182);
+            let t203: S = ::mpc_runtime::Scalar::sin(t182);
+            let t216: S = (t6 + t200 * (S::constant(33.8) * t194)
+                - S::constant(2.0) * t188) / S::constant(25.8);
+            let t221: S = (t200 * (S::constant(-25.8) * t188) - S::constant(7.0) * t194)
+                / S::constant(33.8);
+            let t227: S = (t7 + t194 * (S::constant(-7.9999999999999964) * t188)
+                - S::constant(1.9) * t200) / S::constant(2.76);
+            let t233: S = t182 + S::constant(0.05) * t200;
+            let t235: S = t188 + S::constant(0.05) * t216;
+            let t237: S = t194 + S::constant(0.05) * t221;
+            let t239: S = t200 + S::constant(0.05) * t227;
+            let t240: S = ::mpc_runtime::Scalar::cos(t233);
+            let t242: S = ::mpc_runtime::Scalar::sin(t233);
+            let t255: S = (t6 + t239 * (S::constant(33.8) * t237)
+                - S::constant(2.0) * t235) / S::constant(25.8);
+            let t260: S = (t239 * (S::constant(-25.8) * t235) - S::constant(7.0) * t237)
+                / S::constant(33.8);
+            let t266: S = (t7 + t237 * (S::constant(-7.9999999999999964) * t235)
+                - S::constant(1.9) * t239) / S::constant(2.76);
+            let t272: S = t182 + S::constant(0.05) * t239;
+            let t274: S = t188 + S::constant(0.05) * t255;
+            let t276: S = t194 + S::constant(0.05) * t260;
+            let t278: S = t200 + S::constant(0.05) * t266;
+            let t279: S = ::mpc_runtime::Scalar::cos(t272);
+            let t281: S = ::mpc_runtime::Scalar::sin(t272);
+            let t294: S = (t6 + t278 * (S::constant(33.8) * t276)
+                - S::constant(2.0) * t274) / S::constant(25.8);
+            let t299: S = (t278 * (S::constant(-25.8) * t274) - S::constant(7.0) * t276)
+                / S::constant(33.8);
+            let t305: S = (t7 + t276 * (S::constant(-7.9999999999999964) * t274)
+                - S::constant(1.9) * t278) / S::constant(2.76);
+            let t311: S = t182 + S::constant(0.1) * t278;
+            let t313: S = t188 + S::constant(0.1) * t294;
+            let t315: S = t194 + S::constant(0.1) * t299;
+            let t317: S = t200 + S::constant(0.1) * t305;
+            let t318: S = ::mpc_runtime::Scalar::cos(t311);
+            let t320: S = ::mpc_runtime::Scalar::sin(t311);
+            let t350: S = x[0]
+                + (t8 + (t132 * t137 - t134 * t139)
+                    + (t8 + (t3 * t10 - t4 * t12)
+                        + S::constant(2.0)
+                            * (t8 + (t53 * t58 - t55 * t60)
+                                + (t8 + (t92 * t97 - t94 * t99)))))
+                    * S::constant(0.016666666666666666)
+                + S::constant(0.016666666666666666)
+                    * (t8 + (t313 * t318 - t315 * t320)
+                        + (t8 + (t188 * t201 - t194 * t203)
+                            + S::constant(2.0)
+                                * (t8 + (t235 * t240 - t237 * t242)
+                                    + (t8 + (t274 * t279 - t276 * t281)))));
+            let t356: S = x[1]
+                + S::constant(0.016666666666666666)
+                    * (t9 + (t132 * t139 + t134 * t137)
+                        + (t9 + (t3 * t12 + t4 * t10)
+                            + S::constant(2.0)
+                                * (t9 + (t53 * t60 + t55 * t58)
+                                    + (t9 + (t92 * t99 + t94 * t97)))))
+                + S::constant(0.016666666666666666)
+                    * (t9 + (t313 * t320 + t315 * t318)
+                        + (t9 + (t188 * t203 + t194 * t201)
+                            + S::constant(2.0)
+                                * (t9 + (t235 * t242 + t237 * t240)
+                                    + (t9 + (t274 * t281 + t276 * t279)))));
+            let t362: S = t182
+                + S::constant(0.016666666666666666)
+                    * (t317 + (t200 + S::constant(2.0) * (t239 + t278)));
+            let t368: S = t188
+                + S::constant(0.016666666666666666)
+                    * ((t6 + t317 * (S::constant(33.8) * t315) - S::constant(2.0) * t313)
+                        / S::constant(25.8) + (t216 + S::constant(2.0) * (t255 + t294)));
+            let t374: S = t194
+                + S::constant(0.016666666666666666)
+                    * ((t317 * (S::constant(-25.8) * t313) - S::constant(7.0) * t315)
+                        / S::constant(33.8) + (t221 + S::constant(2.0) * (t260 + t299)));
+            let t380: S = t200
+                + S::constant(0.016666666666666666)
+                    * ((t7 + t315 * (S::constant(-7.9999999999999964) * t313)
+                        - S::constant(1.9) * t317) / S::constant(2.76)
+                        + (t227 + S::constant(2.0) * (t266 + t305)));
+            [t350, t356, t362, t368, t374, t380]
+        }
+        /// The declared outputs.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 6usize],
+            p: &[S; 2usize],
+        ) -> [S; 0usize] {
+            []
+        }
+        ///The step and its Jacobian's 32 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 6usize],
+            u: &[S; 2usize],
+            p: &[S; 2usize],
+        ) -> ([S; 6usize], [S; 32usize]) {
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t4: S = x[4];
+            let t5: S = x[5];
+            let t6: S = u[0];
+            let t7: S = u[1];
+            let t8: S = p[0];
+            let t9: S = p[1];
+            let t10: S = ::mpc_runtime::Scalar::cos(t2);
+            let t11: S = t3 * t10;
+            let t12: S = ::mpc_runtime::Scalar::sin(t2);
+            let t17: S = t4 * t10;
+            let t21: S = t4 * S::constant(33.8);
+            let t28: S = (t6 + t5 * t21 - t3 * S::constant(2.0)) / S::constant(25.8);
+            let t30: S = t3 * S::constant(-25.8);
+            let t35: S = (t5 * t30 - t4 * S::constant(7.0)) / S::constant(33.8);
+            let t37: S = t3 * S::constant(-7.9999999999999964);
+            let t44: S = (t7 + t4 * t37 - t5 * S::constant(1.9)) / S::constant(2.76);
+            let t51: S = t2 + t5 * S::constant(0.05);
+            let t53: S = t3 + t28 * S::constant(0.05);
+            let t55: S = t4 + t35 * S::constant(0.05);
+            let t57: S = t5 + t44 * S::constant(0.05);
+            let t58: S = ::mpc_runtime::Scalar::cos(t51);
+            let t59: S = t53 * t58;
+            let t60: S = ::mpc_runtime::Scalar::sin(t51);
+            let t65: S = t55 * t58;
+            let t68: S = S::constant(33.8) * t55;
+            let t73: S = (t6 + t57 * t68 - S::constant(2.0) * t53) / S::constant(25.8);
+            let t74: S = S::constant(-25.8) * t53;
+            let t78: S = (t57 * t74 - S::constant(7.0) * t55) / S::constant(33.8);
+            let t79: S = S::constant(-7.9999999999999964) * t53;
+            let t84: S = (t7 + t55 * t79 - S::constant(1.9) * t57) / S::constant(2.76);
+            let t90: S = t2 + S::constant(0.05) * t57;
+            let t92: S = t3 + S::constant(0.05) * t73;
+            let t94: S = t4 + S::constant(0.05) * t78;
+            let t96: S = t5 + S::constant(0.05) * t84;
+            let t97: S = ::mpc_runtime::Scalar::cos(t90);
+            let t98: S = t92 * t97;
+            let t99: S = ::mpc_runtime::Scalar::sin(t90);
+            let t104: S = t94 * t97;
+            let t107: S = S::constant(33.8) * t94;
+            let t112: S = (t6 + t96 * t107 - S::constant(2.0) * t92) / S::constant(25.8);
+            let t113: S = S::constant(-25.8) * t92;
+            let t117: S = (t96 * t113 - S::constant(7.0) * t94) / S::constant(33.8);
+            let t118: S = S::constant(-7.9999999999999964) * t92;
+            let t123: S = (t7 + t94 * t118 - S::constant(1.9) * t96) / S::constant(2.76);
+            let t130: S = t2 + t96 * S::constant(0.1);
+            let t132: S = t3 + t112 * S::constant(0.1);
+            let t134: S = t4 + t117 * S::constant(0.1);
+            let t136: S = t5 + t123 * S::constant(0.1);
+            let t137: S = ::mpc_runtime::Scalar::cos(t130);
+            let t138: S = t132 * t137;
+            let t139: S = ::mpc_runtime::Scalar::sin(t130);
+            let t144: S = t134 * t137;
+            let t147: S = S::constant(33.8) * t134;
+            let t153: S = S::constant(-25.8) * t132;
+            let t158: S = S::constant(-7.9999999999999964) * t132;
+            let t182: S = t2
+                + S::constant(0.016666666666666666)
+                    * (t136 + (t5 + S::constant(2.0) * (t57 + t96)));
+            let t188: S = t3
+                + S::constant(0.016666666666666666)
+                    * ((t6 + t136 * t147 - S::constant(2.0) * t132) / S::constant(25.8)
+                        + (t28 + S::constant(2.0) * (t73 + t112)));
+            let t194: S = t4
+                + S::constant(0.016666666666666666)
+                    * ((t136 * t153 - S::constant(7.0) * t134) / S::constant(33.8)
+                        + (t35 + S::constant(2.0) * (t78 + t117)));
+            let t200: S = t5
+                + S::constant(0.016666666666666666)
+                    * ((t7 + t134 * t158 - S::constant(1.9) * t136) / S::constant(2.76)
+                        + (t44 + S::constant(2.0) * (t84 + t123)));
+            let t201: S = ::mpc_runtime::Scalar::cos(t182);
+            let t202: S = t188 * t201;
+            let t203: S = ::mpc_runtime::Scalar::sin(t182);
+            let t208: S = t194 * t201;
+            let t211: S = S::constant(33.8) * t194;
+            let t216: S = (t6 + t200 * t211 - S::constant(2.0) * t188)
+                / S::constant(25.8);
+            let t217: S = S::constant(-25.8) * t188;
+            let t221: S = (t200 * t217 - S::constant(7.0) * t194) / S::constant(33.8);
+            let t222: S = S::constant(-7.9999999999999964) * t188;
+            let t227: S = (t7 + t194 * t222 - S::constant(1.9) * t200)
+                / S::constant(2.76);
+            let t233: S = t182 + S::constant(0.05) * t200;
+            let t235: S = t188 + S::constant(0.05) * t216;
+            let t237: S = t194 + S::constant(0.05) * t221;
+            let t239: S = t200 + S::constant(0.05) * t227;
+            let t240: S = ::mpc_runtime::Scalar::cos(t233);
+            let t241: S = t235 * t240;
+            let t242: S = ::mpc_runtime::Scalar::sin(t233);
+            let t247: S = t237 * t240;
+            let t250: S = S::constant(33.8) * t237;
+            let t255: S = (t6 + t239 * t250 - S::constant(2.0) * t235)
+                / S::constant(25.8);
+            let t256: S = S::constant(-25.8) * t235;
+            let t260: S = (t239 * t256 - S::constant(7.0) * t237) / S::constant(33.8);
+            let t261: S = S::constant(-7.9999999999999964) * t235;
+            let t266: S = (t7 + t237 * t261 - S::constant(1.9) * t239)
+                / S::constant(2.76);
+            let t272: S = t182 + S::constant(0.05) * t239;
+            let t274: S = t188 + S::constant(0.05) * t255;
+            let t276: S = t194 + S::constant(0.05) * t260;
+            let t278: S = t200 + S::constant(0.05) * t266;
+            let t279: S = ::mpc_runtime::Scalar::cos(t272);
+            let t280: S = t274 * t279;
+            let t281: S = ::mpc_runtime::Scalar::sin(t272);
+            let t286: S = t276 * t279;
+            let t289: S = S::constant(33.8) * t276;
+            let t294: S = (t6 + t278 * t289 - S::constant(2.0) * t274)
+                / S::constant(25.8);
+            let t295: S = S::constant(-25.8) * t274;
+            let t299: S = (t278 * t295 - S::constant(7.0) * t276) / S::constant(33.8);
+            let t300: S = S::constant(-7.9999999999999964) * t274;
+            let t305: S = (t7 + t276 * t300 - S::constant(1.9) * t278)
+                / S::constant(2.76);
+            let t311: S = t182 + S::constant(0.1) * t278;
+            let t313: S = t188 + S::constant(0.1) * t294;
+            let t315: S = t194 + S::constant(0.1) * t299;
+            let t317: S = t200 + S::constant(0.1) * t305;
+            let t318: S = ::mpc_runtime::Scalar::cos(t311);
+            let t319: S = t313 * t318;
+            let t320: S = ::mpc_runtime::Scalar::sin(t311);
+            let t325: S = t315 * t318;
+            let t328: S = S::constant(33.8) * t315;
+            let t334: S = S::constant(-25.8) * t313;
+            let t339: S = S::constant(-7.9999999999999964) * t313;
+            let t350: S = x[0]
+                + (t8 + (t138 - t134 * t139)
+                    + (t8 + (t11 - t4 * t12)
+                        + S::constant(2.0)
+                            * (t8 + (t59 - t55 * t60) + (t8 + (t98 - t94 * t99)))))
+                    * S::constant(0.016666666666666666)
+                + S::constant(0.016666666666666666)
+                    * (t8 + (t319 - t315 * t320)
+                        + (t8 + (t202 - t194 * t203)
+                            + S::constant(2.0)
+                                * (t8 + (t241 - t237 * t242)
+                                    + (t8 + (t280 - t276 * t281)))));
+            let t356: S = x[1]
+                + S::constant(0.016666666666666666)
+                    * (t9 + (t132 * t139 + t144)
+                        + (t9 + (t3 * t12 + t17)
+                            + S::constant(2.0)
+                                * (t9 + (t53 * t60 + t65) + (t9 + (t92 * t99 + t104)))))
+                + S::constant(0.016666666666666666)
+                    * (t9 + (t313 * t320 + t325)
+                        + (t9 + (t188 * t203 + t208)
+                            + S::constant(2.0)
+                                * (t9 + (t235 * t242 + t247)
+                                    + (t9 + (t274 * t281 + t286)))));
+            let t362: S = t182
+                + S::constant(0.016666666666666666)
+                    * (t317 + (t200 + S::constant(2.0) * (t239 + t278)));
+            let t368: S = t188
+                + S::constant(0.016666666666666666)
+                    * ((t6 + t317 * t328 - S::constant(2.0) * t313) / S::constant(25.8)
+                        + (t216 + S::constant(2.0) * (t255 + t294)));
+            let t374: S = t194
+                + S::constant(0.016666666666666666)
+                    * ((t317 * t334 - S::constant(7.0) * t315) / S::constant(33.8)
+                        + (t221 + S::constant(2.0) * (t260 + t299)));
+            let t380: S = t200
+                + S::constant(0.016666666666666666)
+                    * ((t7 + t315 * t339 - S::constant(1.9) * t317) / S::constant(2.76)
+                        + (t227 + S::constant(2.0) * (t266 + t305)));
+            let t383: S = -t12;
+            let t390: S = -t60;
+            let t397: S = -t99;
+            let t404: S = -t139;
+            let t419: S = -t203;
+            let t428: S = -t242;
+            let t437: S = -t281;
+            let t446: S = -t320;
+            let t456: S = S::constant(0.016666666666666666)
+                * (t132 * t404 - t144
+                    + (t3 * t383 - t17
+                        + S::constant(2.0) * (t53 * t390 - t65 + (t92 * t397 - t104))))
+                + S::constant(0.016666666666666666)
+                    * (t313 * t446 - t325
+                        + (t188 * t419 - t208
+                            + S::constant(2.0)
+                                * (t235 * t428 - t247 + (t274 * t437 - t286))));
+            let t462: S = S::constant(0.016666666666666666)
+                * (t138 + t134 * t404
+                    + (t11 + t4 * t383
+                        + S::constant(2.0) * (t59 + t55 * t390 + (t98 + t94 * t397))))
+                + S::constant(0.016666666666666666)
+                    * (t319 + t315 * t446
+                        + (t202 + t194 * t419
+                            + S::constant(2.0)
+                                * (t241 + t237 * t428 + (t280 + t276 * t437))));
+            let t466: S = t5 * S::constant(-25.8) / S::constant(33.8);
+            let t468: S = t4 * S::constant(-7.9999999999999964) / S::constant(2.76);
+            let t473: S = S::constant(0.05) * t466;
+            let t474: S = S::constant(0.05) * t468;
+            let t488: S = (t68 * t474 + t57 * (t466 * S::constant(1.69))
+                - S::constant(1.9922480620155039)) / S::constant(25.8);
+            let t496: S = (t74 * t474 + t57 * S::constant(-25.7)
+                - t466 * S::constant(0.35000000000000003)) / S::constant(33.8);
+            let t504: S = (t79 * t473 + t55 * S::constant(-7.968992248062012)
+                - t468 * S::constant(0.095)) / S::constant(2.76);
+            let t508: S = t468 * S::constant(0.0025000000000000005);
+            let t510: S = S::constant(1.0) + S::constant(0.05) * t488;
+            let t511: S = S::constant(0.05) * t496;
+            let t512: S = S::constant(0.05) * t504;
+            let t513: S = t397 * t508;
+            let t517: S = t97 * t508;
+            let t535: S = (t107 * t512 + t96 * (S::constant(1.69) * t496)
+                - S::constant(2.0) * t510) / S::constant(25.8);
+            let t542: S = (t113 * t512 + t96 * (S::constant(-25.8) * t510)
+                - S::constant(0.35000000000000003) * t496) / S::constant(33.8);
+            let t549: S = (t118 * t511 + t94 * (S::constant(-7.9999999999999964) * t510)
+                - S::constant(0.095) * t504) / S::constant(2.76);
+            let t553: S = t504 * S::constant(0.005000000000000001);
+            let t555: S = S::constant(1.0) + S::constant(0.1) * t535;
+            let t556: S = S::constant(0.1) * t542;
+            let t557: S = S::constant(0.1) * t549;
+            let t558: S = t404 * t553;
+            let t562: S = t137 * t553;
+            let t611: S = S::constant(0.016666666666666666)
+                * (t557 + S::constant(2.0) * (t474 + t512));
+            let t617: S = S::constant(1.0)
+                + S::constant(0.016666666666666666)
+                    * ((t147 * t557 + t136 * (t542 * S::constant(3.38))
+                        - S::constant(2.0) * t555) / S::constant(25.8)
+                        + (S::constant(-0.07751937984496124)
+                            + S::constant(2.0) * (t488 + t535)));
+            let t621: S = (t153 * t557 + t136 * (S::constant(-25.8) * t555)
+                - t542 * S::constant(0.7000000000000001)) / S::constant(33.8)
+                + (t466 + S::constant(2.0) * (t496 + t542));
+            let t622: S = S::constant(0.016666666666666666) * t621;
+            let t626: S = (t158 * t556 + t134 * (S::constant(-7.9999999999999964) * t555)
+                - t549 * S::constant(0.19)) / S::constant(2.76)
+                + (t468 + S::constant(2.0) * (t504 + t549));
+            let t627: S = S::constant(0.016666666666666666) * t626;
+            let t628: S = t419 * t611;
+            let t632: S = t201 * t611;
+            let t651: S = (t211 * t627 + t200 * (t621 * S::constant(0.5633333333333332))
+                - S::constant(2.0) * t617) / S::constant(25.8);
+            let t659: S = (t217 * t627 + t200 * (S::constant(-25.8) * t617)
+                - t621 * S::constant(0.11666666666666667)) / S::constant(33.8);
+            let t667: S = (t222 * t622 + t194 * (S::constant(-7.9999999999999964) * t617)
+                - t626 * S::constant(0.03166666666666666)) / S::constant(2.76);
+            let t674: S = t611 + t626 * S::constant(0.0008333333333333334);
+            let t676: S = t617 + S::constant(0.05) * t651;
+            let t678: S = t622 + S::constant(0.05) * t659;
+            let t680: S = t627 + S::constant(0.05) * t667;
+            let t681: S = t428 * t674;
+            let t685: S = t240 * t674;
+            let t703: S = (t250 * t680 + t239 * (S::constant(33.8) * t678)
+                - S::constant(2.0) * t676) / S::constant(25.8);
+            let t710: S = (t256 * t680 + t239 * (S::constant(-25.8) * t676)
+                - S::constant(7.0) * t678) / S::constant(33.8);
+            let t717: S = (t261 * t678 + t237 * (S::constant(-7.9999999999999964) * t676)
+                - S::constant(1.9) * t680) / S::constant(2.76);
+            let t723: S = t611 + S::constant(0.05) * t680;
+            let t725: S = t617 + S::constant(0.05) * t703;
+            let t727: S = t622 + S::constant(0.05) * t710;
+            let t729: S = t627 + S::constant(0.05) * t717;
+            let t730: S = t437 * t723;
+            let t734: S = t279 * t723;
+            let t752: S = (t289 * t729 + t278 * (S::constant(33.8) * t727)
+                - S::constant(2.0) * t725) / S::constant(25.8);
+            let t759: S = (t295 * t729 + t278 * (S::constant(-25.8) * t725)
+                - S::constant(7.0) * t727) / S::constant(33.8);
+            let t766: S = (t300 * t727 + t276 * (S::constant(-7.9999999999999964) * t725)
+                - S::constant(1.9) * t729) / S::constant(2.76);
+            let t772: S = t611 + S::constant(0.1) * t729;
+            let t774: S = t617 + S::constant(0.1) * t752;
+            let t776: S = t622 + S::constant(0.1) * t759;
+            let t778: S = t627 + S::constant(0.1) * t766;
+            let t779: S = t446 * t772;
+            let t783: S = t318 * t772;
+            let t821: S = S::constant(0.016666666666666666)
+                * (t137 * t555 + t132 * t558 - (t139 * t556 + t134 * t562)
+                    + (t10
+                        + S::constant(2.0)
+                            * (t58 * S::constant(0.9961240310077519) - t60 * t473
+                                + (t97 * t510 + t92 * t513 - (t99 * t511 + t94 * t517)))))
+                + S::constant(0.016666666666666666)
+                    * (t318 * t774 + t313 * t779 - (t320 * t776 + t315 * t783)
+                        + (t201 * t617 + t188 * t628 - (t203 * t622 + t194 * t632)
+                            + S::constant(2.0)
+                                * (t240 * t676 + t235 * t681 - (t242 * t678 + t237 * t685)
+                                    + (t279 * t725 + t274 * t730
+                                        - (t281 * t727 + t276 * t734)))));
+            let t827: S = S::constant(0.016666666666666666)
+                * (t139 * t555 + t132 * t562 + (t137 * t556 + t134 * t558)
+                    + (t12
+                        + S::constant(2.0)
+                            * (t60 * S::constant(0.9961240310077519) + t58 * t473
+                                + (t99 * t510 + t92 * t517 + (t97 * t511 + t94 * t513)))))
+                + S::constant(0.016666666666666666)
+                    * (t320 * t774 + t313 * t783 + (t318 * t776 + t315 * t779)
+                        + (t203 * t617 + t188 * t632 + (t201 * t622 + t194 * t628)
+                            + S::constant(2.0)
+                                * (t242 * t676 + t235 * t685 + (t240 * t678 + t237 * t681)
+                                    + (t281 * t725 + t274 * t734
+                                        + (t279 * t727 + t276 * t730)))));
+            let t833: S = t611
+                + S::constant(0.016666666666666666)
+                    * (t778 + (t627 + S::constant(2.0) * (t680 + t729)));
+            let t839: S = t617
+                + S::constant(0.016666666666666666)
+                    * ((t328 * t778 + t317 * (S::constant(33.8) * t776)
+                        - S::constant(2.0) * t774) / S::constant(25.8)
+                        + (t651 + S::constant(2.0) * (t703 + t752)));
+            let t845: S = t622
+                + S::constant(0.016666666666666666)
+                    * ((t334 * t778 + t317 * (S::constant(-25.8) * t774)
+                        - S::constant(7.0) * t776) / S::constant(33.8)
+                        + (t659 + S::constant(2.0) * (t710 + t759)));
+            let t851: S = t627
+                + S::constant(0.016666666666666666)
+                    * ((t339 * t776 + t315 * (S::constant(-7.9999999999999964) * t774)
+                        - S::constant(1.9) * t778) / S::constant(2.76)
+                        + (t667 + S::constant(2.0) * (t717 + t766)));
+            let t853: S = t5 * S::constant(33.8) / S::constant(25.8);
+            let t856: S = t37 / S::constant(2.76);
+            let t858: S = S::constant(0.05) * t853;
+            let t861: S = S::constant(0.05) * t856;
+            let t874: S = (t68 * t861 + t57 * S::constant(33.449999999999996)
+                - S::constant(0.1) * t853) / S::constant(25.8);
+            let t882: S = (t74 * t861 + t57 * (t853 * S::constant(-1.29))
+                - S::constant(6.927514792899409)) / S::constant(33.8);
+            let t891: S = (t53 * S::constant(-7.917159763313606)
+                + t55 * (t853 * S::constant(-0.39999999999999986))
+                - S::constant(0.095) * t856) / S::constant(2.76);
+            let t894: S = S::constant(0.0025000000000000005) * t856;
+            let t895: S = S::constant(0.05) * t874;
+            let t897: S = S::constant(1.0) + S::constant(0.05) * t882;
+            let t898: S = S::constant(0.05) * t891;
+            let t899: S = t397 * t894;
+            let t903: S = t97 * t894;
+            let t921: S = (t107 * t898 + t96 * (S::constant(33.8) * t897)
+                - S::constant(0.1) * t874) / S::constant(25.8);
+            let t928: S = (t113 * t898 + t96 * (t874 * S::constant(-1.29))
+                - S::constant(7.0) * t897) / S::constant(33.8);
+            let t935: S = (t118 * t897 + t94 * (t874 * S::constant(-0.39999999999999986))
+                - S::constant(0.095) * t891) / S::constant(2.76);
+            let t938: S = S::constant(0.005000000000000001) * t891;
+            let t939: S = S::constant(0.1) * t921;
+            let t941: S = S::constant(1.0) + S::constant(0.1) * t928;
+            let t942: S = S::constant(0.1) * t935;
+            let t943: S = t404 * t938;
+            let t947: S = t137 * t938;
+            let t996: S = S::constant(0.016666666666666666)
+                * (t942 + S::constant(2.0) * (t861 + t898));
+            let t1000: S = (t147 * t942 + t136 * (S::constant(33.8) * t941)
+                - t921 * S::constant(0.2)) / S::constant(25.8)
+                + (t853 + S::constant(2.0) * (t874 + t921));
+            let t1001: S = S::constant(0.016666666666666666) * t1000;
+            let t1007: S = S::constant(1.0)
+                + S::constant(0.016666666666666666)
+                    * ((t153 * t942 + t136 * (t921 * S::constant(-2.58))
+                        - S::constant(7.0) * t941) / S::constant(33.8)
+                        + (S::constant(-0.20710059171597636)
+                            + S::constant(2.0) * (t882 + t928)));
+            let t1011: S = (t158 * t941
+                + t134 * (t921 * S::constant(-0.7999999999999997))
+                - S::constant(0.19) * t935) / S::constant(2.76)
+                + (t856 + S::constant(2.0) * (t891 + t935));
+            let t1012: S = S::constant(0.016666666666666666) * t1011;
+            let t1013: S = t419 * t996;
+            let t1017: S = t201 * t996;
+            let t1036: S = (t211 * t1012 + t200 * (S::constant(33.8) * t1007)
+                - t1000 * S::constant(0.03333333333333333)) / S::constant(25.8);
+            let t1044: S = (t217 * t1012 + t200 * (t1000 * S::constant(-0.43))
+                - S::constant(7.0) * t1007) / S::constant(33.8);
+            let t1052: S = (t222 * t1007
+                + t194 * (t1000 * S::constant(-0.13333333333333328))
+                - S::constant(0.03166666666666666) * t1011) / S::constant(2.76);
+            let t1058: S = t996 + S::constant(0.0008333333333333334) * t1011;
+            let t1060: S = t1001 + S::constant(0.05) * t1036;
+            let t1062: S = t1007 + S::constant(0.05) * t1044;
+            let t1064: S = t1012 + S::constant(0.05) * t1052;
+            let t1065: S = t428 * t1058;
+            let t1069: S = t240 * t1058;
+            let t1087: S = (t250 * t1064 + t239 * (S::constant(33.8) * t1062)
+                - S::constant(2.0) * t1060) / S::constant(25.8);
+            let t1094: S = (t256 * t1064 + t239 * (S::constant(-25.8) * t1060)
+                - S::constant(7.0) * t1062) / S::constant(33.8);
+            let t1101: S = (t261 * t1062
+                + t237 * (S::constant(-7.9999999999999964) * t1060)
+                - S::constant(1.9) * t1064) / S::constant(2.76);
+            let t1107: S = t996 + S::constant(0.05) * t1064;
+            let t1109: S = t1001 + S::constant(0.05) * t1087;
+            let t1111: S = t1007 + S::constant(0.05) * t1094;
+            let t1113: S = t1012 + S::constant(0.05) * t1101;
+            let t1114: S = t437 * t1107;
+            let t1118: S = t279 * t1107;
+            let t1136: S = (t289 * t1113 + t278 * (S::constant(33.8) * t1111)
+                - S::constant(2.0) * t1109) / S::constant(25.8);
+            let t1143: S = (t295 * t1113 + t278 * (S::constant(-25.8) * t1109)
+                - S::constant(7.0) * t1111) / S::constant(33.8);
+            let t1150: S = (t300 * t1111
+                + t276 * (S::constant(-7.9999999999999964) * t1109)
+                - S::constant(1.9) * t1113) / S::constant(2.76);
+            let t1156: S = t996 + S::constant(0.1) * t1113;
+            let t1158: S = t1001 + S::constant(0.1) * t1136;
+            let t1160: S = t1007 + S::constant(0.1) * t1143;
+            let t1162: S = t1012 + S::constant(0.1) * t1150;
+            let t1163: S = t446 * t1156;
+            let t1167: S = t318 * t1156;
+            let t1205: S = S::constant(0.016666666666666666)
+                * (t137 * t939 + t132 * t943 - (t139 * t941 + t134 * t947)
+                    + (S::constant(2.0)
+                        * (t58 * t858 - t60 * S::constant(0.9896449704142012)
+                            + (t97 * t895 + t92 * t899 - (t99 * t897 + t94 * t903)))
+                        - t12))
+                + S::constant(0.016666666666666666)
+                    * (t318 * t1158 + t313 * t1163 - (t320 * t1160 + t315 * t1167)
+                        + (t201 * t1001 + t188 * t1013 - (t203 * t1007 + t194 * t1017)
+                            + S::constant(2.0)
+                                * (t240 * t1060 + t235 * t1065
+                                    - (t242 * t1062 + t237 * t1069)
+                                    + (t279 * t1109 + t274 * t1114
+                                        - (t281 * t1111 + t276 * t1118)))));
+            let t1211: S = S::constant(0.016666666666666666)
+                * (t139 * t939 + t132 * t947 + (t137 * t941 + t134 * t943)
+                    + (t10
+                        + S::constant(2.0)
+                            * (t60 * t858 + t58 * S::constant(0.9896449704142012)
+                                + (t99 * t895 + t92 * t903 + (t97 * t897 + t94 * t899)))))
+                + S::constant(0.016666666666666666)
+                    * (t320 * t1158 + t313 * t1167 + (t318 * t1160 + t315 * t1163)
+                        + (t203 * t1001 + t188 * t1017 + (t201 * t1007 + t194 * t1013)
+                            + S::constant(2.0)
+                                * (t242 * t1060 + t235 * t1069
+                                    + (t240 * t1062 + t237 * t1065)
+                                    + (t281 * t1109 + t274 * t1118
+                                        + (t279 * t1111 + t276 * t1114)))));
+            let t1217: S = t996
+                + S::constant(0.016666666666666666)
+                    * (t1162 + (t1012 + S::constant(2.0) * (t1064 + t1113)));
+            let t1223: S = t1001
+                + S::constant(0.016666666666666666)
+                    * ((t328 * t1162 + t317 * (S::constant(33.8) * t1160)
+                        - S::constant(2.0) * t1158) / S::constant(25.8)
+                        + (t1036 + S::constant(2.0) * (t1087 + t1136)));
+            let t1229: S = t1007
+                + S::constant(0.016666666666666666)
+                    * ((t334 * t1162 + t317 * (S::constant(-25.8) * t1158)
+                        - S::constant(7.0) * t1160) / S::constant(33.8)
+                        + (t1044 + S::constant(2.0) * (t1094 + t1143)));
+            let t1235: S = t1012
+                + S::constant(0.016666666666666666)
+                    * ((t339 * t1160 + t315 * (S::constant(-7.9999999999999964) * t1158)
+                        - S::constant(1.9) * t1162) / S::constant(2.76)
+                        + (t1052 + S::constant(2.0) * (t1101 + t1150)));
+            let t1236: S = t21 / S::constant(25.8);
+            let t1237: S = t30 / S::constant(33.8);
+            let t1240: S = S::constant(0.05) * t1236;
+            let t1241: S = S::constant(0.05) * t1237;
+            let t1244: S = S::constant(0.05) * t390;
+            let t1248: S = S::constant(0.05) * t58;
+            let t1267: S = (t55 * S::constant(32.63659420289855)
+                + t57 * (S::constant(1.69) * t1237) - S::constant(0.1) * t1236)
+                / S::constant(25.8);
+            let t1275: S = (t53 * S::constant(-24.91195652173913)
+                + t57 * (S::constant(-1.29) * t1236)
+                - S::constant(0.35000000000000003) * t1237) / S::constant(33.8);
+            let t1282: S = (t79 * t1241
+                + t55 * (S::constant(-0.39999999999999986) * t1236)
+                - S::constant(1.8346014492753622)) / S::constant(2.76);
+            let t1286: S = S::constant(0.05) * t1267;
+            let t1287: S = S::constant(0.05) * t1275;
+            let t1289: S = S::constant(1.0) + S::constant(0.05) * t1282;
+            let t1290: S = t397 * S::constant(0.04827898550724638);
+            let t1294: S = t97 * S::constant(0.04827898550724638);
+            let t1312: S = (t107 * t1289 + t96 * (S::constant(1.69) * t1275)
+                - S::constant(0.1) * t1267) / S::constant(25.8);
+            let t1319: S = (t113 * t1289 + t96 * (S::constant(-1.29) * t1267)
+                - S::constant(0.35000000000000003) * t1275) / S::constant(33.8);
+            let t1326: S = (t118 * t1287
+                + t94 * (S::constant(-0.39999999999999986) * t1267)
+                - S::constant(1.9) * t1289) / S::constant(2.76);
+            let t1329: S = S::constant(0.1) * t1289;
+            let t1330: S = S::constant(0.1) * t1312;
+            let t1331: S = S::constant(0.1) * t1319;
+            let t1333: S = S::constant(1.0) + S::constant(0.1) * t1326;
+            let t1334: S = t404 * t1329;
+            let t1338: S = t137 * t1329;
+            let t1383: S = S::constant(0.016666666666666666)
+                * (t1333
+                    + (S::constant(1.0)
+                        + S::constant(2.0) * (S::constant(0.9655797101449275) + t1289)));
+            let t1387: S = (t147 * t1333 + t136 * (S::constant(3.38) * t1319)
+                - S::constant(0.2) * t1312) / S::constant(25.8)
+                + (t1236 + S::constant(2.0) * (t1267 + t1312));
+            let t1388: S = S::constant(0.016666666666666666) * t1387;
+            let t1392: S = (t153 * t1333 + t136 * (S::constant(-2.58) * t1312)
+                - S::constant(0.7000000000000001) * t1319) / S::constant(33.8)
+                + (t1237 + S::constant(2.0) * (t1275 + t1319));
+            let t1393: S = S::constant(0.016666666666666666) * t1392;
+            let t1399: S = S::constant(1.0)
+                + S::constant(0.016666666666666666)
+                    * ((t158 * t1331 + t134 * (S::constant(-0.7999999999999997) * t1312)
+                        - S::constant(1.9) * t1333) / S::constant(2.76)
+                        + (S::constant(-0.6884057971014493)
+                            + S::constant(2.0) * (t1282 + t1326)));
+            let t1400: S = t419 * t1383;
+            let t1404: S = t201 * t1383;
+            let t1422: S = (t211 * t1399
+                + t200 * (S::constant(0.5633333333333332) * t1392)
+                - S::constant(0.03333333333333333) * t1387) / S::constant(25.8);
+            let t1429: S = (t217 * t1399 + t200 * (S::constant(-0.43) * t1387)
+                - S::constant(0.11666666666666667) * t1392) / S::constant(33.8);
+            let t1436: S = (t222 * t1393
+                + t194 * (S::constant(-0.13333333333333328) * t1387)
+                - S::constant(1.9) * t1399) / S::constant(2.76);
+            let t1442: S = t1383 + S::constant(0.05) * t1399;
+            let t1444: S = t1388 + S::constant(0.05) * t1422;
+            let t1446: S = t1393 + S::constant(0.05) * t1429;
+            let t1448: S = t1399 + S::constant(0.05) * t1436;
+            let t1449: S = t428 * t1442;
+            let t1453: S = t240 * t1442;
+            let t1471: S = (t250 * t1448 + t239 * (S::constant(33.8) * t1446)
+                - S::constant(2.0) * t1444) / S::constant(25.8);
+            let t1478: S = (t256 * t1448 + t239 * (S::constant(-25.8) * t1444)
+                - S::constant(7.0) * t1446) / S::constant(33.8);
+            let t1485: S = (t261 * t1446
+                + t237 * (S::constant(-7.9999999999999964) * t1444)
+                - S::constant(1.9) * t1448) / S::constant(2.76);
+            let t1491: S = t1383 + S::constant(0.05) * t1448;
+            let t1493: S = t1388 + S::constant(0.05) * t1471;
+            let t1495: S = t1393 + S::constant(0.05) * t1478;
+            let t1497: S = t1399 + S::constant(0.05) * t1485;
+            let t1498: S = t437 * t1491;
+            let t1502: S = t279 * t1491;
+            let t1520: S = (t289 * t1497 + t278 * (S::constant(33.8) * t1495)
+                - S::constant(2.0) * t1493) / S::constant(25.8);
+            let t1527: S = (t295 * t1497 + t278 * (S::constant(-25.8) * t1493)
+                - S::constant(7.0) * t1495) / S::constant(33.8);
+            let t1534: S = (t300 * t1495
+                + t276 * (S::constant(-7.9999999999999964) * t1493)
+                - S::constant(1.9) * t1497) / S::constant(2.76);
+            let t1540: S = t1383 + S::constant(0.1) * t1497;
+            let t1542: S = t1388 + S::constant(0.1) * t1520;
+            let t1544: S = t1393 + S::constant(0.1) * t1527;
+            let t1546: S = t1399 + S::constant(0.1) * t1534;
+            let t1547: S = t446 * t1540;
+            let t1551: S = t318 * t1540;
+            let t1589: S = S::constant(0.016666666666666666)
+                * (t137 * t1330 + t132 * t1334 - (t139 * t1331 + t134 * t1338)
+                    + S::constant(2.0)
+                        * (t58 * t1240 + t53 * t1244 - (t60 * t1241 + t55 * t1248)
+                            + (t97 * t1286 + t92 * t1290 - (t99 * t1287 + t94 * t1294))))
+                + S::constant(0.016666666666666666)
+                    * (t318 * t1542 + t313 * t1547 - (t320 * t1544 + t315 * t1551)
+                        + (t201 * t1388 + t188 * t1400 - (t203 * t1393 + t194 * t1404)
+                            + S::constant(2.0)
+                                * (t240 * t1444 + t235 * t1449
+                                    - (t242 * t1446 + t237 * t1453)
+                                    + (t279 * t1493 + t274 * t1498
+                                        - (t281 * t1495 + t276 * t1502)))));
+            let t1595: S = S::constant(0.016666666666666666)
+                * (t139 * t1330 + t132 * t1338 + (t137 * t1331 + t134 * t1334)
+                    + S::constant(2.0)
+                        * (t60 * t1240 + t53 * t1248 + (t58 * t1241 + t55 * t1244)
+                            + (t99 * t1286 + t92 * t1294 + (t97 * t1287 + t94 * t1290))))
+                + S::constant(0.016666666666666666)
+                    * (t320 * t1542 + t313 * t1551 + (t318 * t1544 + t315 * t1547)
+                        + (t203 * t1388 + t188 * t1404 + (t201 * t1393 + t194 * t1400)
+                            + S::constant(2.0)
+                                * (t242 * t1444 + t235 * t1453
+                                    + (t240 * t1446 + t237 * t1449)
+                                    + (t281 * t1493 + t274 * t1502
+                                        + (t279 * t1495 + t276 * t1498)))));
+            let t1601: S = t1383
+                + S::constant(0.016666666666666666)
+                    * (t1546 + (t1399 + S::constant(2.0) * (t1448 + t1497)));
+            let t1607: S = t1388
+                + S::constant(0.016666666666666666)
+                    * ((t328 * t1546 + t317 * (S::constant(33.8) * t1544)
+                        - S::constant(2.0) * t1542) / S::constant(25.8)
+                        + (t1422 + S::constant(2.0) * (t1471 + t1520)));
+            let t1613: S = t1393
+                + S::constant(0.016666666666666666)
+                    * ((t334 * t1546 + t317 * (S::constant(-25.8) * t1542)
+                        - S::constant(7.0) * t1544) / S::constant(33.8)
+                        + (t1429 + S::constant(2.0) * (t1478 + t1527)));
+            let t1619: S = t1399
+                + S::constant(0.016666666666666666)
+                    * ((t339 * t1544 + t315 * (S::constant(-7.9999999999999964) * t1542)
+                        - S::constant(1.9) * t1546) / S::constant(2.76)
+                        + (t1436 + S::constant(2.0) * (t1485 + t1534)));
+            let t1628: S = t57 * S::constant(-0.05) / S::constant(33.8);
+            let t1631: S = t55 * S::constant(-0.015503875968992241) / S::constant(2.76);
+            let t1636: S = S::constant(0.05) * t1628;
+            let t1637: S = S::constant(0.05) * t1631;
+            let t1651: S = (S::constant(1.0)
+                + (t107 * t1637 + t96 * (S::constant(1.69) * t1628))
+                - S::constant(0.0038609458566191933)) / S::constant(25.8);
+            let t1658: S = (t113 * t1637 + t96 * S::constant(-0.0498062015503876)
+                - S::constant(0.35000000000000003) * t1628) / S::constant(33.8);
+            let t1665: S = (t118 * t1636 + t94 * S::constant(-0.015443783426476766)
+                - S::constant(0.095) * t1631) / S::constant(2.76);
+            let t1668: S = S::constant(0.005000000000000001) * t1631;
+            let t1669: S = S::constant(0.1) * t1651;
+            let t1670: S = S::constant(0.1) * t1658;
+            let t1671: S = S::constant(0.1) * t1665;
+            let t1672: S = t404 * t1668;
+            let t1676: S = t137 * t1668;
+            let t1720: S = S::constant(0.016666666666666666)
+                * (t1671 + S::constant(0.1) * t1631);
+            let t1724: S = (S::constant(1.0)
+                + (t147 * t1671 + t136 * (S::constant(3.38) * t1658))
+                - S::constant(0.2) * t1651) / S::constant(25.8)
+                + (S::constant(0.03875968992248062)
+                    + S::constant(2.0) * (S::constant(0.03860945856619193) + t1651));
+            let t1725: S = S::constant(0.016666666666666666) * t1724;
+            let t1728: S = (t153 * t1671 + t136 * (S::constant(-2.58) * t1651)
+                - S::constant(0.7000000000000001) * t1658) / S::constant(33.8)
+                + S::constant(2.0) * (t1628 + t1658);
+            let t1729: S = S::constant(0.016666666666666666) * t1728;
+            let t1732: S = (t158 * t1670
+                + t134 * (S::constant(-0.7999999999999997) * t1651)
+                - S::constant(0.19) * t1665) / S::constant(2.76)
+                + S::constant(2.0) * (t1631 + t1665);
+            let t1733: S = S::constant(0.016666666666666666) * t1732;
+            let t1734: S = t419 * t1720;
+            let t1738: S = t201 * t1720;
+            let t1757: S = (S::constant(1.0)
+                + (t211 * t1733 + t200 * (S::constant(0.5633333333333332) * t1728))
+                - S::constant(0.03333333333333333) * t1724) / S::constant(25.8);
+            let t1764: S = (t217 * t1733 + t200 * (S::constant(-0.43) * t1724)
+                - S::constant(0.11666666666666667) * t1728) / S::constant(33.8);
+            let t1771: S = (t222 * t1729
+                + t194 * (S::constant(-0.13333333333333328) * t1724)
+                - S::constant(0.03166666666666666) * t1732) / S::constant(2.76);
+            let t1777: S = t1720 + S::constant(0.0008333333333333334) * t1732;
+            let t1779: S = t1725 + S::constant(0.05) * t1757;
+            let t1781: S = t1729 + S::constant(0.05) * t1764;
+            let t1783: S = t1733 + S::constant(0.05) * t1771;
+            let t1784: S = t428 * t1777;
+            let t1788: S = t240 * t1777;
+            let t1807: S = (S::constant(1.0)
+                + (t250 * t1783 + t239 * (S::constant(33.8) * t1781))
+                - S::constant(2.0) * t1779) / S::constant(25.8);
+            let t1814: S = (t256 * t1783 + t239 * (S::constant(-25.8) * t1779)
+                - S::constant(7.0) * t1781) / S::constant(33.8);
+            let t1821: S = (t261 * t1781
+                + t237 * (S::constant(-7.9999999999999964) * t1779)
+                - S::constant(1.9) * t1783) / S::constant(2.76);
+            let t1827: S = t1720 + S::constant(0.05) * t1783;
+            let t1829: S = t1725 + S::constant(0.05) * t1807;
+            let t1831: S = t1729 + S::constant(0.05) * t1814;
+            let t1833: S = t1733 + S::constant(0.05) * t1821;
+            let t1834: S = t437 * t1827;
+            let t1838: S = t279 * t1827;
+            let t1857: S = (S::constant(1.0)
+                + (t289 * t1833 + t278 * (S::constant(33.8) * t1831))
+                - S::constant(2.0) * t1829) / S::constant(25.8);
+            let t1864: S = (t295 * t1833 + t278 * (S::constant(-25.8) * t1829)
+                - S::constant(7.0) * t1831) / S::constant(33.8);
+            let t1871: S = (t300 * t1831
+                + t276 * (S::constant(-7.9999999999999964) * t1829)
+                - S::constant(1.9) * t1833) / S::constant(2.76);
+            let t1877: S = t1720 + S::constant(0.1) * t1833;
+            let t1879: S = t1725 + S::constant(0.1) * t1857;
+            let t1881: S = t1729 + S::constant(0.1) * t1864;
+            let t1883: S = t1733 + S::constant(0.1) * t1871;
+            let t1884: S = t446 * t1877;
+            let t1888: S = t318 * t1877;
+            let t1927: S = S::constant(0.016666666666666666)
+                * (t137 * t1669 + t132 * t1672 - (t139 * t1670 + t134 * t1676)
+                    + S::constant(2.0)
+                        * (t58 * S::constant(0.001937984496124031)
+                            + (t97 * S::constant(0.0019304729283095966) - t99 * t1636)))
+                + S::constant(0.016666666666666666)
+                    * (t318 * t1879 + t313 * t1884 - (t320 * t1881 + t315 * t1888)
+                        + (t201 * t1725 + t188 * t1734 - (t203 * t1729 + t194 * t1738)
+                            + S::constant(2.0)
+                                * (t240 * t1779 + t235 * t1784
+                                    - (t242 * t1781 + t237 * t1788)
+                                    + (t279 * t1829 + t274 * t1834
+                                        - (t281 * t1831 + t276 * t1838)))));
+            let t1933: S = S::constant(0.016666666666666666)
+                * (t139 * t1669 + t132 * t1676 + (t137 * t1670 + t134 * t1672)
+                    + S::constant(2.0)
+                        * (t60 * S::constant(0.001937984496124031)
+                            + (t99 * S::constant(0.0019304729283095966) + t97 * t1636)))
+                + S::constant(0.016666666666666666)
+                    * (t320 * t1879 + t313 * t1888 + (t318 * t1881 + t315 * t1884)
+                        + (t203 * t1725 + t188 * t1738 + (t201 * t1729 + t194 * t1734)
+                            + S::constant(2.0)
+                                * (t242 * t1779 + t235 * t1788
+                                    + (t240 * t1781 + t237 * t1784)
+                                    + (t281 * t1829 + t274 * t1838
+                                        + (t279 * t1831 + t276 * t1834)))));
+            let t1939: S = t1720
+                + S::constant(0.016666666666666666)
+                    * (t1883 + (t1733 + S::constant(2.0) * (t1783 + t1833)));
+            let t1945: S = t1725
+                + S::constant(0.016666666666666666)
+                    * ((S::constant(1.0)
+                        + (t328 * t1883 + t317 * (S::constant(33.8) * t1881))
+                        - S::constant(2.0) * t1879) / S::constant(25.8)
+                        + (t1757 + S::constant(2.0) * (t1807 + t1857)));
+            let t1951: S = t1729
+                + S::constant(0.016666666666666666)
+                    * ((t334 * t1883 + t317 * (S::constant(-25.8) * t1879)
+                        - S::constant(7.0) * t1881) / S::constant(33.8)
+                        + (t1764 + S::constant(2.0) * (t1814 + t1864)));
+            let t1957: S = t1733
+                + S::constant(0.016666666666666666)
+                    * ((t339 * t1881 + t315 * (S::constant(-7.9999999999999964) * t1879)
+                        - S::constant(1.9) * t1883) / S::constant(2.76)
+                        + (t1771 + S::constant(2.0) * (t1821 + t1871)));
+            let t1962: S = t55 * S::constant(0.6123188405797102) / S::constant(25.8);
+            let t1965: S = t53 * S::constant(-0.4673913043478262) / S::constant(33.8);
+            let t1969: S = S::constant(0.05) * t1962;
+            let t1970: S = S::constant(0.05) * t1965;
+            let t1972: S = t397 * S::constant(0.0009057971014492756);
+            let t1976: S = t97 * S::constant(0.0009057971014492756);
+            let t1995: S = (t94 * S::constant(0.5912426486032346)
+                + t96 * (S::constant(1.69) * t1965) - S::constant(0.1) * t1962)
+                / S::constant(25.8);
+            let t2003: S = (t92 * S::constant(-0.4513035601764336)
+                + t96 * (S::constant(-1.29) * t1962)
+                - S::constant(0.35000000000000003) * t1965) / S::constant(33.8);
+            let t2011: S = (S::constant(1.0)
+                + (t118 * t1970 + t94 * (S::constant(-0.39999999999999986) * t1962))
+                - S::constant(0.03323553350136526)) / S::constant(2.76);
+            let t2015: S = S::constant(0.1) * t1995;
+            let t2016: S = S::constant(0.1) * t2003;
+            let t2017: S = S::constant(0.1) * t2011;
+            let t2018: S = t404 * S::constant(0.001749238605335014);
+            let t2022: S = t137 * S::constant(0.001749238605335014);
+            let t2065: S = S::constant(0.016666666666666666)
+                * (t2017 + S::constant(0.0712166561646713));
+            let t2068: S = (t147 * t2017 + t136 * (S::constant(3.38) * t2003)
+                - S::constant(0.2) * t1995) / S::constant(25.8)
+                + S::constant(2.0) * (t1962 + t1995);
+            let t2069: S = S::constant(0.016666666666666666) * t2068;
+            let t2072: S = (t153 * t2017 + t136 * (S::constant(-2.58) * t1995)
+                - S::constant(0.7000000000000001) * t2003) / S::constant(33.8)
+                + S::constant(2.0) * (t1965 + t2003);
+            let t2073: S = S::constant(0.016666666666666666) * t2072;
+            let t2077: S = (S::constant(1.0)
+                + (t158 * t2016 + t134 * (S::constant(-0.7999999999999997) * t1995))
+                - S::constant(0.19) * t2011) / S::constant(2.76)
+                + (S::constant(0.3623188405797102)
+                    + S::constant(2.0) * (S::constant(0.34984772106700274) + t2011));
+            let t2078: S = S::constant(0.016666666666666666) * t2077;
+            let t2079: S = t419 * t2065;
+            let t2083: S = t201 * t2065;
+            let t2101: S = (t211 * t2078
+                + t200 * (S::constant(0.5633333333333332) * t2072)
+                - S::constant(0.03333333333333333) * t2068) / S::constant(25.8);
+            let t2108: S = (t217 * t2078 + t200 * (S::constant(-0.43) * t2068)
+                - S::constant(0.11666666666666667) * t2072) / S::constant(33.8);
+            let t2116: S = (S::constant(1.0)
+                + (t222 * t2073 + t194 * (S::constant(-0.13333333333333328) * t2068))
+                - S::constant(0.03166666666666666) * t2077) / S::constant(2.76);
+            let t2122: S = t2065 + S::constant(0.0008333333333333334) * t2077;
+            let t2124: S = t2069 + S::constant(0.05) * t2101;
+            let t2126: S = t2073 + S::constant(0.05) * t2108;
+            let t2128: S = t2078 + S::constant(0.05) * t2116;
+            let t2129: S = t428 * t2122;
+            let t2133: S = t240 * t2122;
+            let t2151: S = (t250 * t2128 + t239 * (S::constant(33.8) * t2126)
+                - S::constant(2.0) * t2124) / S::constant(25.8);
+            let t2158: S = (t256 * t2128 + t239 * (S::constant(-25.8) * t2124)
+                - S::constant(7.0) * t2126) / S::constant(33.8);
+            let t2166: S = (S::constant(1.0)
+                + (t261 * t2126 + t237 * (S::constant(-7.9999999999999964) * t2124))
+                - S::constant(1.9) * t2128) / S::constant(2.76);
+            let t2172: S = t2065 + S::constant(0.05) * t2128;
+            let t2174: S = t2069 + S::constant(0.05) * t2151;
+            let t2176: S = t2073 + S::constant(0.05) * t2158;
+            let t2178: S = t2078 + S::constant(0.05) * t2166;
+            let t2179: S = t437 * t2172;
+            let t2183: S = t279 * t2172;
+            let t2201: S = (t289 * t2178 + t278 * (S::constant(33.8) * t2176)
+                - S::constant(2.0) * t2174) / S::constant(25.8);
+            let t2208: S = (t295 * t2178 + t278 * (S::constant(-25.8) * t2174)
+                - S::constant(7.0) * t2176) / S::constant(33.8);
+            let t2216: S = (S::constant(1.0)
+                + (t300 * t2176 + t276 * (S::constant(-7.9999999999999964) * t2174))
+                - S::constant(1.9) * t2178) / S::constant(2.76);
+            let t2222: S = t2065 + S::constant(0.1) * t2178;
+            let t2224: S = t2069 + S::constant(0.1) * t2201;
+            let t2226: S = t2073 + S::constant(0.1) * t2208;
+            let t2228: S = t2078 + S::constant(0.1) * t2216;
+            let t2229: S = t446 * t2222;
+            let t2233: S = t318 * t2222;
+            let t2272: S = S::constant(0.016666666666666666)
+                * (t137 * t2015 + t132 * t2018 - (t139 * t2016 + t134 * t2022)
+                    + S::constant(2.0)
+                        * (t97 * t1969 + t92 * t1972 - (t99 * t1970 + t94 * t1976)))
+                + S::constant(0.016666666666666666)
+                    * (t318 * t2224 + t313 * t2229 - (t320 * t2226 + t315 * t2233)
+                        + (t201 * t2069 + t188 * t2079 - (t203 * t2073 + t194 * t2083)
+                            + S::constant(2.0)
+                                * (t240 * t2124 + t235 * t2129
+                                    - (t242 * t2126 + t237 * t2133)
+                                    + (t279 * t2174 + t274 * t2179
+                                        - (t281 * t2176 + t276 * t2183)))));
+            let t2278: S = S::constant(0.016666666666666666)
+                * (t139 * t2015 + t132 * t2022 + (t137 * t2016 + t134 * t2018)
+                    + S::constant(2.0)
+                        * (t99 * t1969 + t92 * t1976 + (t97 * t1970 + t94 * t1972)))
+                + S::constant(0.016666666666666666)
+                    * (t320 * t2224 + t313 * t2233 + (t318 * t2226 + t315 * t2229)
+                        + (t203 * t2069 + t188 * t2083 + (t201 * t2073 + t194 * t2079)
+                            + S::constant(2.0)
+                                * (t242 * t2124 + t235 * t2133
+                                    + (t240 * t2126 + t237 * t2129)
+                                    + (t281 * t2174 + t274 * t2183
+                                        + (t279 * t2176 + t276 * t2179)))));
+            let t2284: S = t2065
+                + S::constant(0.016666666666666666)
+                    * (t2228 + (t2078 + S::constant(2.0) * (t2128 + t2178)));
+            let t2290: S = t2069
+                + S::constant(0.016666666666666666)
+                    * ((t328 * t2228 + t317 * (S::constant(33.8) * t2226)
+                        - S::constant(2.0) * t2224) / S::constant(25.8)
+                        + (t2101 + S::constant(2.0) * (t2151 + t2201)));
+            let t2296: S = t2073
+                + S::constant(0.016666666666666666)
+                    * ((t334 * t2228 + t317 * (S::constant(-25.8) * t2224)
+                        - S::constant(7.0) * t2226) / S::constant(33.8)
+                        + (t2108 + S::constant(2.0) * (t2158 + t2208)));
+            let t2302: S = t2078
+                + S::constant(0.016666666666666666)
+                    * ((S::constant(1.0)
+                        + (t339 * t2226
+                            + t315 * (S::constant(-7.9999999999999964) * t2224))
+                        - S::constant(1.9) * t2228) / S::constant(2.76)
+                        + (t2116 + S::constant(2.0) * (t2166 + t2216)));
+            (
+                [t350, t356, t362, t368, t374, t380],
+                [
+                    t456,
+                    t821,
+                    t1205,
+                    t1589,
+                    t462,
+                    t827,
+                    t1211,
+                    t1595,
+                    t833,
+                    t1217,
+                    t1601,
+                    t839,
+                    t1223,
+                    t1607,
+                    t845,
+                    t1229,
+                    t1613,
+                    t851,
+                    t1235,
+                    t1619,
+                    t1927,
+                    t2272,
+                    t1933,
+                    t2278,
+                    t1939,
+                    t2284,
+                    t1945,
+                    t2290,
+                    t1951,
+                    t2296,
+                    t1957,
+                    t2302,
+                ],
+            )
+        }
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 6usize],
+            p: &[S; 2usize],
+        ) -> ([S; 3usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t5: S = x[5];
+            ([t0, t1, t5], [])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 6usize],
+            p: &[S; 2usize],
+        ) -> [S; 3usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t5: S = x[5];
+            [t0, t1, t5]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for Vessel<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "Vessel",
+            states: &["x", "y", "psi", "u", "v", "r"],
+            inputs: &["tau_u", "tau_r"],
+            params: &["cx", "cy"],
+            outputs: &[],
+            prediction: 25usize,
+            control: 3usize,
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::State(0usize),
+                ::mpc_runtime::mpc::Quantity::State(1usize),
+            ],
+            track: &[
+                (::mpc_runtime::mpc::Quantity::State(0usize), 10f64),
+                (::mpc_runtime::mpc::Quantity::State(1usize), 10f64),
+            ],
+            terminal: &[],
+            input_weight: &[0.001f64, 0.01f64],
+            input_rate_weight: &[0f64, 0f64],
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-2f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(4f64),
+                    soft: None,
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-0.5f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(0.5f64),
+                    soft: None,
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::State(5usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-0.3f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(0.3f64),
+                    soft: Some(100f64),
+                },
+            ],
+            penalties: &[],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Rti,
+            warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
         };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..25usize {
-            let u = moves[k.min(2usize)];
-            let (next, jac) = Vessel::linearize(&self.xbar[k], &u, &p);
-            finite_model = finite_model & finite(&jac);
-            self.jac[k] = jac;
-            let (obs, obs_jac) = Vessel::observe(&next, &p);
-            finite_model = finite_model & finite(&next) & finite(&obs)
-                & finite(&obs_jac);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(10.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(10.0) * e * e;
-            let v = T::constant(-0.3) - obs[2usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
-            }
-            let v = obs[2usize] - T::constant(0.3);
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
-            }
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            self.xbar[k + 1] = next;
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 6usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&Vessel::step(&x, &u, &p));
         }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.001) * e * e + T::constant(0.0) * d * d;
+        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+            let x: [S; 6usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&Vessel::outputs(&x, &p));
         }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 6usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
+            panic!("{} has no penalty {j}", "Vessel")
         }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        Ok(cost)
     }
-    #[inline(always)]
-    fn condense(
-        &mut self,
-        qp: &mut ::mpc_runtime::qp::QpProblem<T, 56usize, 50usize>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &VesselReference<T>,
-    ) {
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        {
-            let c13: T = uref[0] * T::constant(-0.002);
-            let c16: T = uref[1] * T::constant(-0.02);
-            let c18: T = c13 + moves[0][0] * T::constant(0.002);
-            let c20: T = c16 + moves[0][1] * T::constant(0.02);
-            let c22: T = c13 + moves[1][0] * T::constant(0.002);
-            let c24: T = c16 + moves[1][1] * T::constant(0.02);
-            let c26: T = c13 + moves[2][0] * T::constant(0.002);
-            let c28: T = c16 + moves[2][1] * T::constant(0.02);
-            self.gsum[0usize] = c18;
-            self.gsum[1usize] = c20;
-            self.gsum[2usize] = c22;
-            self.gsum[3usize] = c24;
-            self.gsum[4usize] = c26;
-            self.gsum[5usize] = c28;
-        }
-        self.hsum[0usize][0usize] = T::constant(0.002);
-        self.hsum[1usize][0usize] = T::constant(0.0);
-        self.hsum[1usize][1usize] = T::constant(0.02);
-        self.hsum[2usize][0usize] = T::constant(0.0);
-        self.hsum[2usize][1usize] = T::constant(0.0);
-        self.hsum[2usize][2usize] = T::constant(0.002);
-        self.hsum[3usize][0usize] = T::constant(0.0);
-        self.hsum[3usize][1usize] = T::constant(0.0);
-        self.hsum[3usize][2usize] = T::constant(0.0);
-        self.hsum[3usize][3usize] = T::constant(0.02);
-        self.hsum[4usize][0usize] = T::constant(0.0);
-        self.hsum[4usize][1usize] = T::constant(0.0);
-        self.hsum[4usize][2usize] = T::constant(0.0);
-        self.hsum[4usize][3usize] = T::constant(0.0);
-        self.hsum[4usize][4usize] = T::constant(0.002);
-        self.hsum[5usize][0usize] = T::constant(0.0);
-        self.hsum[5usize][1usize] = T::constant(0.0);
-        self.hsum[5usize][2usize] = T::constant(0.0);
-        self.hsum[5usize][3usize] = T::constant(0.0);
-        self.hsum[5usize][4usize] = T::constant(0.0);
-        self.hsum[5usize][5usize] = T::constant(0.02);
-        self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize];
-        for k in 0..24usize {
-            {
-                let c19: T = self.sens[2][0];
-                let c20: T = self.sens[2][1];
-                let c21: T = self.sens[2][2];
-                let c22: T = self.sens[2][3];
-                let c23: T = self.sens[2][4];
-                let c24: T = self.sens[2][5];
-                let c25: T = self.sens[3][0];
-                let c26: T = self.sens[3][1];
-                let c27: T = self.sens[3][2];
-                let c28: T = self.sens[3][3];
-                let c29: T = self.sens[3][4];
-                let c30: T = self.sens[3][5];
-                let c31: T = self.sens[4][0];
-                let c32: T = self.sens[4][1];
-                let c33: T = self.sens[4][2];
-                let c34: T = self.sens[4][3];
-                let c35: T = self.sens[4][4];
-                let c36: T = self.sens[4][5];
-                let c37: T = self.sens[5][0];
-                let c38: T = self.sens[5][1];
-                let c39: T = self.sens[5][2];
-                let c40: T = self.sens[5][3];
-                let c41: T = self.sens[5][4];
-                let c42: T = self.sens[5][5];
-                let c70: T = if k.min(2) == 0 {
-                    <T as ::mpc_runtime::Real>::ONE
-                } else {
-                    <T as ::mpc_runtime::Real>::ZERO
-                };
-                let c71: T = if k.min(2) == 1 {
-                    <T as ::mpc_runtime::Real>::ONE
-                } else {
-                    <T as ::mpc_runtime::Real>::ZERO
-                };
-                let c72: T = if k.min(2) == 2 {
-                    <T as ::mpc_runtime::Real>::ONE
-                } else {
-                    <T as ::mpc_runtime::Real>::ZERO
-                };
-                let c74: T = self.jac[k][0];
-                let c75: T = self.jac[k][1];
-                let c76: T = self.jac[k][2];
-                let c77: T = self.jac[k][3];
-                let c78: T = self.jac[k][4];
-                let c79: T = self.jac[k][5];
-                let c80: T = self.jac[k][6];
-                let c81: T = self.jac[k][7];
-                let c82: T = self.jac[k][8];
-                let c83: T = self.jac[k][9];
-                let c84: T = self.jac[k][10];
-                let c85: T = self.jac[k][11];
-                let c86: T = self.jac[k][12];
-                let c87: T = self.jac[k][13];
-                let c88: T = self.jac[k][14];
-                let c89: T = self.jac[k][15];
-                let c90: T = self.jac[k][16];
-                let c91: T = self.jac[k][17];
-                let c92: T = self.jac[k][18];
-                let c93: T = self.jac[k][19];
-                let c94: T = self.jac[k][20];
-                let c95: T = self.jac[k][21];
-                let c96: T = self.jac[k][22];
-                let c97: T = self.jac[k][23];
-                let c98: T = self.jac[k][24];
-                let c99: T = self.jac[k][25];
-                let c100: T = self.jac[k][26];
-                let c101: T = self.jac[k][27];
-                let c102: T = self.jac[k][28];
-                let c103: T = self.jac[k][29];
-                let c104: T = self.jac[k][30];
-                let c105: T = self.jac[k][31];
-                let c120: T = self.sens[0][0] + c19 * c74 + c25 * c75 + c31 * c76
-                    + c37 * c77 + c70 * c94;
-                let c130: T = self.sens[0][1] + c20 * c74 + c26 * c75 + c32 * c76
-                    + c38 * c77 + c70 * c95;
-                let c140: T = self.sens[0][2] + c21 * c74 + c27 * c75 + c33 * c76
-                    + c39 * c77 + c71 * c94;
-                let c150: T = self.sens[0][3] + c22 * c74 + c28 * c75 + c34 * c76
-                    + c40 * c77 + c71 * c95;
-                let c160: T = self.sens[0][4] + c23 * c74 + c29 * c75 + c35 * c76
-                    + c41 * c77 + c72 * c94;
-                let c170: T = self.sens[0][5] + c24 * c74 + c30 * c75 + c36 * c76
-                    + c42 * c77 + c72 * c95;
-                let c180: T = self.sens[1][0] + c19 * c78 + c25 * c79 + c31 * c80
-                    + c37 * c81 + c70 * c96;
-                let c190: T = self.sens[1][1] + c20 * c78 + c26 * c79 + c32 * c80
-                    + c38 * c81 + c70 * c97;
-                let c200: T = self.sens[1][2] + c21 * c78 + c27 * c79 + c33 * c80
-                    + c39 * c81 + c71 * c96;
-                let c210: T = self.sens[1][3] + c22 * c78 + c28 * c79 + c34 * c80
-                    + c40 * c81 + c71 * c97;
-                let c220: T = self.sens[1][4] + c23 * c78 + c29 * c79 + c35 * c80
-                    + c41 * c81 + c72 * c96;
-                let c230: T = self.sens[1][5] + c24 * c78 + c30 * c79 + c36 * c80
-                    + c42 * c81 + c72 * c97;
-                let c238: T = c19 + c25 * c82 + c31 * c83 + c37 * c84 + c70 * c98;
-                let c246: T = c20 + c26 * c82 + c32 * c83 + c38 * c84 + c70 * c99;
-                let c254: T = c21 + c27 * c82 + c33 * c83 + c39 * c84 + c71 * c98;
-                let c262: T = c22 + c28 * c82 + c34 * c83 + c40 * c84 + c71 * c99;
-                let c270: T = c23 + c29 * c82 + c35 * c83 + c41 * c84 + c72 * c98;
-                let c278: T = c24 + c30 * c82 + c36 * c83 + c42 * c84 + c72 * c99;
-                let c285: T = c25 * c85 + c31 * c86 + c37 * c87 + c70 * c100;
-                let c292: T = c26 * c85 + c32 * c86 + c38 * c87 + c70 * c101;
-                let c299: T = c27 * c85 + c33 * c86 + c39 * c87 + c71 * c100;
-                let c306: T = c28 * c85 + c34 * c86 + c40 * c87 + c71 * c101;
-                let c313: T = c29 * c85 + c35 * c86 + c41 * c87 + c72 * c100;
-                let c320: T = c30 * c85 + c36 * c86 + c42 * c87 + c72 * c101;
-                let c327: T = c25 * c88 + c31 * c89 + c37 * c90 + c70 * c102;
-                let c334: T = c26 * c88 + c32 * c89 + c38 * c90 + c70 * c103;
-                let c341: T = c27 * c88 + c33 * c89 + c39 * c90 + c71 * c102;
-                let c348: T = c28 * c88 + c34 * c89 + c40 * c90 + c71 * c103;
-                let c355: T = c29 * c88 + c35 * c89 + c41 * c90 + c72 * c102;
-                let c362: T = c30 * c88 + c36 * c89 + c42 * c90 + c72 * c103;
-                let c369: T = c25 * c91 + c31 * c92 + c37 * c93 + c70 * c104;
-                let c376: T = c26 * c91 + c32 * c92 + c38 * c93 + c70 * c105;
-                let c383: T = c27 * c91 + c33 * c92 + c39 * c93 + c71 * c104;
-                let c390: T = c28 * c91 + c34 * c92 + c40 * c93 + c71 * c105;
-                let c397: T = c29 * c91 + c35 * c92 + c41 * c93 + c72 * c104;
-                let c404: T = c30 * c91 + c36 * c92 + c42 * c93 + c72 * c105;
-                let c440: T = self.obs[k][2] - moves[0][0] * c369 - moves[0][1] * c376
-                    - moves[1][0] * c383 - moves[1][1] * c390 - moves[2][0] * c397
-                    - moves[2][1] * c404;
-                let c441: T = self.obs[k][0] - reference.track[k][0];
-                let c443: T = c120 * T::constant(20.0);
-                let c448: T = c130 * T::constant(20.0);
-                let c455: T = c140 * T::constant(20.0);
-                let c464: T = c150 * T::constant(20.0);
-                let c475: T = c160 * T::constant(20.0);
-                let c488: T = c170 * T::constant(20.0);
-                let c503: T = self.obs[k][1] - reference.track[k][1];
-                let c504: T = c180 * T::constant(20.0);
-                let c506: T = self.gsum[0] + c441 * c443 + c503 * c504;
-                let c508: T = self.hsum[0][0] + c120 * c443 + c180 * c504;
-                let c509: T = c190 * T::constant(20.0);
-                let c511: T = self.gsum[1] + c441 * c448 + c503 * c509;
-                let c513: T = self.hsum[1][0] + c120 * c448 + c180 * c509;
-                let c515: T = self.hsum[1][1] + c130 * c448 + c190 * c509;
-                let c516: T = c200 * T::constant(20.0);
-                let c518: T = self.gsum[2] + c441 * c455 + c503 * c516;
-                let c520: T = self.hsum[2][0] + c120 * c455 + c180 * c516;
-                let c522: T = self.hsum[2][1] + c130 * c455 + c190 * c516;
-                let c524: T = self.hsum[2][2] + c140 * c455 + c200 * c516;
-                let c525: T = c210 * T::constant(20.0);
-                let c527: T = self.gsum[3] + c441 * c464 + c503 * c525;
-                let c529: T = self.hsum[3][0] + c120 * c464 + c180 * c525;
-                let c531: T = self.hsum[3][1] + c130 * c464 + c190 * c525;
-                let c533: T = self.hsum[3][2] + c140 * c464 + c200 * c525;
-                let c535: T = self.hsum[3][3] + c150 * c464 + c210 * c525;
-                let c536: T = c220 * T::constant(20.0);
-                let c538: T = self.gsum[4] + c441 * c475 + c503 * c536;
-                let c540: T = self.hsum[4][0] + c120 * c475 + c180 * c536;
-                let c542: T = self.hsum[4][1] + c130 * c475 + c190 * c536;
-                let c544: T = self.hsum[4][2] + c140 * c475 + c200 * c536;
-                let c546: T = self.hsum[4][3] + c150 * c475 + c210 * c536;
-                let c548: T = self.hsum[4][4] + c160 * c475 + c220 * c536;
-                let c549: T = c230 * T::constant(20.0);
-                let c551: T = self.gsum[5] + c441 * c488 + c503 * c549;
-                let c553: T = self.hsum[5][0] + c120 * c488 + c180 * c549;
-                let c555: T = self.hsum[5][1] + c130 * c488 + c190 * c549;
-                let c557: T = self.hsum[5][2] + c140 * c488 + c200 * c549;
-                let c559: T = self.hsum[5][3] + c150 * c488 + c210 * c549;
-                let c561: T = self.hsum[5][4] + c160 * c488 + c220 * c549;
-                let c563: T = self.hsum[5][5] + c170 * c488 + c230 * c549;
-                self.sens[0usize][0usize] = c120;
-                self.sens[0usize][1usize] = c130;
-                self.sens[0usize][2usize] = c140;
-                self.sens[0usize][3usize] = c150;
-                self.sens[0usize][4usize] = c160;
-                self.sens[0usize][5usize] = c170;
-                self.sens[1usize][0usize] = c180;
-                self.sens[1usize][1usize] = c190;
-                self.sens[1usize][2usize] = c200;
-                self.sens[1usize][3usize] = c210;
-                self.sens[1usize][4usize] = c220;
-                self.sens[1usize][5usize] = c230;
-                self.sens[2usize][0usize] = c238;
-                self.sens[2usize][1usize] = c246;
-                self.sens[2usize][2usize] = c254;
-                self.sens[2usize][3usize] = c262;
-                self.sens[2usize][4usize] = c270;
-                self.sens[2usize][5usize] = c278;
-                self.sens[3usize][0usize] = c285;
-                self.sens[3usize][1usize] = c292;
-                self.sens[3usize][2usize] = c299;
-                self.sens[3usize][3usize] = c306;
-                self.sens[3usize][4usize] = c313;
-                self.sens[3usize][5usize] = c320;
-                self.sens[4usize][0usize] = c327;
-                self.sens[4usize][1usize] = c334;
-                self.sens[4usize][2usize] = c341;
-                self.sens[4usize][3usize] = c348;
-                self.sens[4usize][4usize] = c355;
-                self.sens[4usize][5usize] = c362;
-                self.sens[5usize][0usize] = c369;
-                self.sens[5usize][1usize] = c376;
-                self.sens[5usize][2usize] = c383;
-                self.sens[5usize][3usize] = c390;
-                self.sens[5usize][4usize] = c397;
-                self.sens[5usize][5usize] = c404;
-                self.hsum[0usize][0usize] = c508;
-                self.hsum[1usize][0usize] = c513;
-                self.hsum[1usize][1usize] = c515;
-                self.hsum[2usize][0usize] = c520;
-                self.hsum[2usize][1usize] = c522;
-                self.hsum[2usize][2usize] = c524;
-                self.hsum[3usize][0usize] = c529;
-                self.hsum[3usize][1usize] = c531;
-                self.hsum[3usize][2usize] = c533;
-                self.hsum[3usize][3usize] = c535;
-                self.hsum[4usize][0usize] = c540;
-                self.hsum[4usize][1usize] = c542;
-                self.hsum[4usize][2usize] = c544;
-                self.hsum[4usize][3usize] = c546;
-                self.hsum[4usize][4usize] = c548;
-                self.hsum[5usize][0usize] = c553;
-                self.hsum[5usize][1usize] = c555;
-                self.hsum[5usize][2usize] = c557;
-                self.hsum[5usize][3usize] = c559;
-                self.hsum[5usize][4usize] = c561;
-                self.hsum[5usize][5usize] = c563;
-                self.gsum[0usize] = c506;
-                self.gsum[1usize] = c511;
-                self.gsum[2usize] = c518;
-                self.gsum[3usize] = c527;
-                self.gsum[4usize] = c538;
-                self.gsum[5usize] = c551;
-                qp.a[0 + k][0] = c369;
-                qp.a[0 + k][1] = c376;
-                qp.a[0 + k][2] = c383;
-                qp.a[0 + k][3] = c390;
-                qp.a[0 + k][4] = c397;
-                qp.a[0 + k][5] = c404;
-                self.offset[0 + k] = c440;
-                qp.a[25 + k][0] = c369;
-                qp.a[25 + k][1] = c376;
-                qp.a[25 + k][2] = c383;
-                qp.a[25 + k][3] = c390;
-                qp.a[25 + k][4] = c397;
-                qp.a[25 + k][5] = c404;
-                self.offset[25 + k] = c440;
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for VesselKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 26usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 32usize]; 25usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 25usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 25usize],
+                offset: [<T as ::mpc_runtime::Real>::ZERO; 50usize],
+                sens: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
+                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
+                gsum: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
             }
         }
-        {
-            let k: usize = 24usize;
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 56usize, 50usize>
+    for VesselKernels<T> {
+        type State = VesselState<T>;
+        type Reference = VesselReference<T>;
+        type Params = VesselParams<T>;
+        type States = [[T; 6usize]; 25usize];
+        const LINEARIZATION_OPERATIONS: usize = Vessel::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = Vessel::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = Vessel::OBJECTIVE_OPERATIONS;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 56usize, 50usize>) {
+            for k in 0..25usize {
+                let (v, r) = (6usize + 0usize + k, 0usize + k);
+                qp.h[v][v] = T::constant(2.0);
+                qp.g[v] = T::constant(100.0);
+                qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+                qp.a[r][v] = T::constant(1.0);
+            }
+            for k in 0..25usize {
+                let (v, r) = (6usize + 25usize + k, 25usize + k);
+                qp.h[v][v] = T::constant(2.0);
+                qp.g[v] = T::constant(100.0);
+                qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+                qp.a[r][v] = T::constant(-1.0);
+            }
+        }
+        fn check(
+            state: &VesselState<T>,
+            reference: &VesselReference<T>,
+            params: &VesselParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
             {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 2usize]; 3usize],
+            state: &VesselState<T>,
+            reference: &VesselReference<T>,
+            params: &VesselParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..25usize {
+                let u = moves[k.min(2usize)];
+                let (next, jac) = Vessel::linearize(&self.xbar[k], &u, &p);
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+                let (obs, obs_jac) = Vessel::observe(&next, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                let v = T::constant(-0.3) - obs[2usize];
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
+                }
+                let v = obs[2usize] - T::constant(0.3);
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
+                }
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.001) * e * e + T::constant(0.0) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 56usize, 50usize>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &VesselReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c13: T = uref[0] * T::constant(-0.002);
+                let c16: T = uref[1] * T::constant(-0.02);
+                let c18: T = c13 + moves[0][0] * T::constant(0.002);
+                let c20: T = c16 + moves[0][1] * T::constant(0.02);
+                let c22: T = c13 + moves[1][0] * T::constant(0.002);
+                let c24: T = c16 + moves[1][1] * T::constant(0.02);
+                let c26: T = c13 + moves[2][0] * T::constant(0.002);
+                let c28: T = c16 + moves[2][1] * T::constant(0.02);
+                self.gsum[0usize] = c18;
+                self.gsum[1usize] = c20;
+                self.gsum[2usize] = c22;
+                self.gsum[3usize] = c24;
+                self.gsum[4usize] = c26;
+                self.gsum[5usize] = c28;
+            }
+            self.hsum[0usize][0usize] = T::constant(0.002);
+            self.hsum[1usize][0usize] = T::constant(0.0);
+            self.hsum[1usize][1usize] = T::constant(0.02);
+            self.hsum[2usize][0usize] = T::constant(0.0);
+            self.hsum[2usize][1usize] = T::constant(0.0);
+            self.hsum[2usize][2usize] = T::constant(0.002);
+            self.hsum[3usize][0usize] = T::constant(0.0);
+            self.hsum[3usize][1usize] = T::constant(0.0);
+            self.hsum[3usize][2usize] = T::constant(0.0);
+            self.hsum[3usize][3usize] = T::constant(0.02);
+            self.hsum[4usize][0usize] = T::constant(0.0);
+            self.hsum[4usize][1usize] = T::constant(0.0);
+            self.hsum[4usize][2usize] = T::constant(0.0);
+            self.hsum[4usize][3usize] = T::constant(0.0);
+            self.hsum[4usize][4usize] = T::constant(0.002);
+            self.hsum[5usize][0usize] = T::constant(0.0);
+            self.hsum[5usize][1usize] = T::constant(0.0);
+            self.hsum[5usize][2usize] = T::constant(0.0);
+            self.hsum[5usize][3usize] = T::constant(0.0);
+            self.hsum[5usize][4usize] = T::constant(0.0);
+            self.hsum[5usize][5usize] = T::constant(0.02);
+            self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize];
+            for k in 0..24usize {
                 {
                     let c19: T = self.sens[2][0];
                     let c20: T = self.sens[2][1];
@@ -1985,512 +1763,780 @@ for VesselKernels<T> {
                     self.offset[25 + k] = c440;
                 }
             }
-        }
-        for a in 0..6usize {
-            for b in 0..=a {
-                qp.h[a][b] = self.hsum[a][b];
-                qp.h[b][a] = self.hsum[a][b];
+            {
+                let k: usize = 24usize;
+                {
+                    {
+                        let c19: T = self.sens[2][0];
+                        let c20: T = self.sens[2][1];
+                        let c21: T = self.sens[2][2];
+                        let c22: T = self.sens[2][3];
+                        let c23: T = self.sens[2][4];
+                        let c24: T = self.sens[2][5];
+                        let c25: T = self.sens[3][0];
+                        let c26: T = self.sens[3][1];
+                        let c27: T = self.sens[3][2];
+                        let c28: T = self.sens[3][3];
+                        let c29: T = self.sens[3][4];
+                        let c30: T = self.sens[3][5];
+                        let c31: T = self.sens[4][0];
+                        let c32: T = self.sens[4][1];
+                        let c33: T = self.sens[4][2];
+                        let c34: T = self.sens[4][3];
+                        let c35: T = self.sens[4][4];
+                        let c36: T = self.sens[4][5];
+                        let c37: T = self.sens[5][0];
+                        let c38: T = self.sens[5][1];
+                        let c39: T = self.sens[5][2];
+                        let c40: T = self.sens[5][3];
+                        let c41: T = self.sens[5][4];
+                        let c42: T = self.sens[5][5];
+                        let c70: T = if k.min(2) == 0 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c71: T = if k.min(2) == 1 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c72: T = if k.min(2) == 2 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c74: T = self.jac[k][0];
+                        let c75: T = self.jac[k][1];
+                        let c76: T = self.jac[k][2];
+                        let c77: T = self.jac[k][3];
+                        let c78: T = self.jac[k][4];
+                        let c79: T = self.jac[k][5];
+                        let c80: T = self.jac[k][6];
+                        let c81: T = self.jac[k][7];
+                        let c82: T = self.jac[k][8];
+                        let c83: T = self.jac[k][9];
+                        let c84: T = self.jac[k][10];
+                        let c85: T = self.jac[k][11];
+                        let c86: T = self.jac[k][12];
+                        let c87: T = self.jac[k][13];
+                        let c88: T = self.jac[k][14];
+                        let c89: T = self.jac[k][15];
+                        let c90: T = self.jac[k][16];
+                        let c91: T = self.jac[k][17];
+                        let c92: T = self.jac[k][18];
+                        let c93: T = self.jac[k][19];
+                        let c94: T = self.jac[k][20];
+                        let c95: T = self.jac[k][21];
+                        let c96: T = self.jac[k][22];
+                        let c97: T = self.jac[k][23];
+                        let c98: T = self.jac[k][24];
+                        let c99: T = self.jac[k][25];
+                        let c100: T = self.jac[k][26];
+                        let c101: T = self.jac[k][27];
+                        let c102: T = self.jac[k][28];
+                        let c103: T = self.jac[k][29];
+                        let c104: T = self.jac[k][30];
+                        let c105: T = self.jac[k][31];
+                        let c120: T = self.sens[0][0] + c19 * c74 + c25 * c75 + c31 * c76
+                            + c37 * c77 + c70 * c94;
+                        let c130: T = self.sens[0][1] + c20 * c74 + c26 * c75 + c32 * c76
+                            + c38 * c77 + c70 * c95;
+                        let c140: T = self.sens[0][2] + c21 * c74 + c27 * c75 + c33 * c76
+                            + c39 * c77 + c71 * c94;
+                        let c150: T = self.sens[0][3] + c22 * c74 + c28 * c75 + c34 * c76
+                            + c40 * c77 + c71 * c95;
+                        let c160: T = self.sens[0][4] + c23 * c74 + c29 * c75 + c35 * c76
+                            + c41 * c77 + c72 * c94;
+                        let c170: T = self.sens[0][5] + c24 * c74 + c30 * c75 + c36 * c76
+                            + c42 * c77 + c72 * c95;
+                        let c180: T = self.sens[1][0] + c19 * c78 + c25 * c79 + c31 * c80
+                            + c37 * c81 + c70 * c96;
+                        let c190: T = self.sens[1][1] + c20 * c78 + c26 * c79 + c32 * c80
+                            + c38 * c81 + c70 * c97;
+                        let c200: T = self.sens[1][2] + c21 * c78 + c27 * c79 + c33 * c80
+                            + c39 * c81 + c71 * c96;
+                        let c210: T = self.sens[1][3] + c22 * c78 + c28 * c79 + c34 * c80
+                            + c40 * c81 + c71 * c97;
+                        let c220: T = self.sens[1][4] + c23 * c78 + c29 * c79 + c35 * c80
+                            + c41 * c81 + c72 * c96;
+                        let c230: T = self.sens[1][5] + c24 * c78 + c30 * c79 + c36 * c80
+                            + c42 * c81 + c72 * c97;
+                        let c238: T = c19 + c25 * c82 + c31 * c83 + c37 * c84
+                            + c70 * c98;
+                        let c246: T = c20 + c26 * c82 + c32 * c83 + c38 * c84
+                            + c70 * c99;
+                        let c254: T = c21 + c27 * c82 + c33 * c83 + c39 * c84
+                            + c71 * c98;
+                        let c262: T = c22 + c28 * c82 + c34 * c83 + c40 * c84
+                            + c71 * c99;
+                        let c270: T = c23 + c29 * c82 + c35 * c83 + c41 * c84
+                            + c72 * c98;
+                        let c278: T = c24 + c30 * c82 + c36 * c83 + c42 * c84
+                            + c72 * c99;
+                        let c285: T = c25 * c85 + c31 * c86 + c37 * c87 + c70 * c100;
+                        let c292: T = c26 * c85 + c32 * c86 + c38 * c87 + c70 * c101;
+                        let c299: T = c27 * c85 + c33 * c86 + c39 * c87 + c71 * c100;
+                        let c306: T = c28 * c85 + c34 * c86 + c40 * c87 + c71 * c101;
+                        let c313: T = c29 * c85 + c35 * c86 + c41 * c87 + c72 * c100;
+                        let c320: T = c30 * c85 + c36 * c86 + c42 * c87 + c72 * c101;
+                        let c327: T = c25 * c88 + c31 * c89 + c37 * c90 + c70 * c102;
+                        let c334: T = c26 * c88 + c32 * c89 + c38 * c90 + c70 * c103;
+                        let c341: T = c27 * c88 + c33 * c89 + c39 * c90 + c71 * c102;
+                        let c348: T = c28 * c88 + c34 * c89 + c40 * c90 + c71 * c103;
+                        let c355: T = c29 * c88 + c35 * c89 + c41 * c90 + c72 * c102;
+                        let c362: T = c30 * c88 + c36 * c89 + c42 * c90 + c72 * c103;
+                        let c369: T = c25 * c91 + c31 * c92 + c37 * c93 + c70 * c104;
+                        let c376: T = c26 * c91 + c32 * c92 + c38 * c93 + c70 * c105;
+                        let c383: T = c27 * c91 + c33 * c92 + c39 * c93 + c71 * c104;
+                        let c390: T = c28 * c91 + c34 * c92 + c40 * c93 + c71 * c105;
+                        let c397: T = c29 * c91 + c35 * c92 + c41 * c93 + c72 * c104;
+                        let c404: T = c30 * c91 + c36 * c92 + c42 * c93 + c72 * c105;
+                        let c440: T = self.obs[k][2] - moves[0][0] * c369
+                            - moves[0][1] * c376 - moves[1][0] * c383
+                            - moves[1][1] * c390 - moves[2][0] * c397
+                            - moves[2][1] * c404;
+                        let c441: T = self.obs[k][0] - reference.track[k][0];
+                        let c443: T = c120 * T::constant(20.0);
+                        let c448: T = c130 * T::constant(20.0);
+                        let c455: T = c140 * T::constant(20.0);
+                        let c464: T = c150 * T::constant(20.0);
+                        let c475: T = c160 * T::constant(20.0);
+                        let c488: T = c170 * T::constant(20.0);
+                        let c503: T = self.obs[k][1] - reference.track[k][1];
+                        let c504: T = c180 * T::constant(20.0);
+                        let c506: T = self.gsum[0] + c441 * c443 + c503 * c504;
+                        let c508: T = self.hsum[0][0] + c120 * c443 + c180 * c504;
+                        let c509: T = c190 * T::constant(20.0);
+                        let c511: T = self.gsum[1] + c441 * c448 + c503 * c509;
+                        let c513: T = self.hsum[1][0] + c120 * c448 + c180 * c509;
+                        let c515: T = self.hsum[1][1] + c130 * c448 + c190 * c509;
+                        let c516: T = c200 * T::constant(20.0);
+                        let c518: T = self.gsum[2] + c441 * c455 + c503 * c516;
+                        let c520: T = self.hsum[2][0] + c120 * c455 + c180 * c516;
+                        let c522: T = self.hsum[2][1] + c130 * c455 + c190 * c516;
+                        let c524: T = self.hsum[2][2] + c140 * c455 + c200 * c516;
+                        let c525: T = c210 * T::constant(20.0);
+                        let c527: T = self.gsum[3] + c441 * c464 + c503 * c525;
+                        let c529: T = self.hsum[3][0] + c120 * c464 + c180 * c525;
+                        let c531: T = self.hsum[3][1] + c130 * c464 + c190 * c525;
+                        let c533: T = self.hsum[3][2] + c140 * c464 + c200 * c525;
+                        let c535: T = self.hsum[3][3] + c150 * c464 + c210 * c525;
+                        let c536: T = c220 * T::constant(20.0);
+                        let c538: T = self.gsum[4] + c441 * c475 + c503 * c536;
+                        let c540: T = self.hsum[4][0] + c120 * c475 + c180 * c536;
+                        let c542: T = self.hsum[4][1] + c130 * c475 + c190 * c536;
+                        let c544: T = self.hsum[4][2] + c140 * c475 + c200 * c536;
+                        let c546: T = self.hsum[4][3] + c150 * c475 + c210 * c536;
+                        let c548: T = self.hsum[4][4] + c160 * c475 + c220 * c536;
+                        let c549: T = c230 * T::constant(20.0);
+                        let c551: T = self.gsum[5] + c441 * c488 + c503 * c549;
+                        let c553: T = self.hsum[5][0] + c120 * c488 + c180 * c549;
+                        let c555: T = self.hsum[5][1] + c130 * c488 + c190 * c549;
+                        let c557: T = self.hsum[5][2] + c140 * c488 + c200 * c549;
+                        let c559: T = self.hsum[5][3] + c150 * c488 + c210 * c549;
+                        let c561: T = self.hsum[5][4] + c160 * c488 + c220 * c549;
+                        let c563: T = self.hsum[5][5] + c170 * c488 + c230 * c549;
+                        self.sens[0usize][0usize] = c120;
+                        self.sens[0usize][1usize] = c130;
+                        self.sens[0usize][2usize] = c140;
+                        self.sens[0usize][3usize] = c150;
+                        self.sens[0usize][4usize] = c160;
+                        self.sens[0usize][5usize] = c170;
+                        self.sens[1usize][0usize] = c180;
+                        self.sens[1usize][1usize] = c190;
+                        self.sens[1usize][2usize] = c200;
+                        self.sens[1usize][3usize] = c210;
+                        self.sens[1usize][4usize] = c220;
+                        self.sens[1usize][5usize] = c230;
+                        self.sens[2usize][0usize] = c238;
+                        self.sens[2usize][1usize] = c246;
+                        self.sens[2usize][2usize] = c254;
+                        self.sens[2usize][3usize] = c262;
+                        self.sens[2usize][4usize] = c270;
+                        self.sens[2usize][5usize] = c278;
+                        self.sens[3usize][0usize] = c285;
+                        self.sens[3usize][1usize] = c292;
+                        self.sens[3usize][2usize] = c299;
+                        self.sens[3usize][3usize] = c306;
+                        self.sens[3usize][4usize] = c313;
+                        self.sens[3usize][5usize] = c320;
+                        self.sens[4usize][0usize] = c327;
+                        self.sens[4usize][1usize] = c334;
+                        self.sens[4usize][2usize] = c341;
+                        self.sens[4usize][3usize] = c348;
+                        self.sens[4usize][4usize] = c355;
+                        self.sens[4usize][5usize] = c362;
+                        self.sens[5usize][0usize] = c369;
+                        self.sens[5usize][1usize] = c376;
+                        self.sens[5usize][2usize] = c383;
+                        self.sens[5usize][3usize] = c390;
+                        self.sens[5usize][4usize] = c397;
+                        self.sens[5usize][5usize] = c404;
+                        self.hsum[0usize][0usize] = c508;
+                        self.hsum[1usize][0usize] = c513;
+                        self.hsum[1usize][1usize] = c515;
+                        self.hsum[2usize][0usize] = c520;
+                        self.hsum[2usize][1usize] = c522;
+                        self.hsum[2usize][2usize] = c524;
+                        self.hsum[3usize][0usize] = c529;
+                        self.hsum[3usize][1usize] = c531;
+                        self.hsum[3usize][2usize] = c533;
+                        self.hsum[3usize][3usize] = c535;
+                        self.hsum[4usize][0usize] = c540;
+                        self.hsum[4usize][1usize] = c542;
+                        self.hsum[4usize][2usize] = c544;
+                        self.hsum[4usize][3usize] = c546;
+                        self.hsum[4usize][4usize] = c548;
+                        self.hsum[5usize][0usize] = c553;
+                        self.hsum[5usize][1usize] = c555;
+                        self.hsum[5usize][2usize] = c557;
+                        self.hsum[5usize][3usize] = c559;
+                        self.hsum[5usize][4usize] = c561;
+                        self.hsum[5usize][5usize] = c563;
+                        self.gsum[0usize] = c506;
+                        self.gsum[1usize] = c511;
+                        self.gsum[2usize] = c518;
+                        self.gsum[3usize] = c527;
+                        self.gsum[4usize] = c538;
+                        self.gsum[5usize] = c551;
+                        qp.a[0 + k][0] = c369;
+                        qp.a[0 + k][1] = c376;
+                        qp.a[0 + k][2] = c383;
+                        qp.a[0 + k][3] = c390;
+                        qp.a[0 + k][4] = c397;
+                        qp.a[0 + k][5] = c404;
+                        self.offset[0 + k] = c440;
+                        qp.a[25 + k][0] = c369;
+                        qp.a[25 + k][1] = c376;
+                        qp.a[25 + k][2] = c383;
+                        qp.a[25 + k][3] = c390;
+                        qp.a[25 + k][4] = c397;
+                        qp.a[25 + k][5] = c404;
+                        self.offset[25 + k] = c440;
+                    }
+                }
+            }
+            for a in 0..6usize {
+                for b in 0..=a {
+                    qp.h[a][b] = self.hsum[a][b];
+                    qp.h[b][a] = self.hsum[a][b];
+                }
+            }
+            for a in 0..6usize {
+                qp.g[a] = self.gsum[a];
             }
         }
-        for a in 0..6usize {
-            qp.g[a] = self.gsum[a];
-        }
-    }
-    #[inline(always)]
-    fn bounds(
-        &self,
-        qp: &mut ::mpc_runtime::qp::QpProblem<T, 56usize, 50usize>,
-        reference: &VesselReference<T>,
-        params: &VesselParams<T>,
-    ) {
-        let p = params.scalars();
-        let uprev = reference.previous_input.to_array();
-        let lo: [T; 2usize] = [T::constant(-2.0), T::constant(-0.5)];
-        let hi: [T; 2usize] = [T::constant(4.0), T::constant(0.5)];
-        for j in 0..3usize {
-            for i in 0..2usize {
-                qp.lb[j * 2usize + i] = lo[i];
-                qp.ub[j * 2usize + i] = hi[i];
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 56usize, 50usize>,
+            reference: &VesselReference<T>,
+            params: &VesselParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 2usize] = [T::constant(-2.0), T::constant(-0.5)];
+            let hi: [T; 2usize] = [T::constant(4.0), T::constant(0.5)];
+            for j in 0..3usize {
+                for i in 0..2usize {
+                    qp.lb[j * 2usize + i] = lo[i];
+                    qp.ub[j * 2usize + i] = hi[i];
+                }
+            }
+            for k in 0..25usize {
+                let r = 0usize + k;
+                qp.lba[r] = T::constant(-0.3) - self.offset[r];
+            }
+            for k in 0..25usize {
+                let r = 25usize + k;
+                qp.uba[r] = T::constant(0.3) - self.offset[r];
             }
         }
-        for k in 0..25usize {
-            let r = 0usize + k;
-            qp.lba[r] = T::constant(-0.3) - self.offset[r];
-        }
-        for k in 0..25usize {
-            let r = 25usize + k;
-            qp.uba[r] = T::constant(0.3) - self.offset[r];
-        }
-    }
-    fn increment_limits(params: &VesselParams<T>) -> [(T, T); 2usize] {
-        let p = params.scalars();
-        let (lo, hi): ([T; 2usize], [T; 2usize]) = (
-            [
-                -<T as ::mpc_runtime::Real>::INFINITY,
-                -<T as ::mpc_runtime::Real>::INFINITY,
-            ],
-            [<T as ::mpc_runtime::Real>::INFINITY, <T as ::mpc_runtime::Real>::INFINITY],
-        );
-        ::core::array::from_fn(|i| (lo[i], hi[i]))
-    }
-    fn value_and_gradient(
-        &mut self,
-        moves: &[[T; 2usize]; 3usize],
-        state: &VesselState<T>,
-        reference: &VesselReference<T>,
-        params: &VesselParams<T>,
-    ) -> Result<(T, [[T; 2usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
-        let finite = |v: &[T]| {
-            v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
-        };
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut finite_model = true;
-        self.xbar[0] = state.to_array();
-        for k in 0..25usize {
-            let (next, jac) = Vessel::linearize(
-                &self.xbar[k],
-                &moves[k.min(2usize)],
-                &p,
+        fn increment_limits(params: &VesselParams<T>) -> [(T, T); 2usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 2usize], [T; 2usize]) = (
+                [
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                ],
+                [
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                ],
             );
-            self.jac[k] = jac;
-            let (obs, obs_jac) = Vessel::observe(&next, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(10.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(10.0) * e * e;
-            let v = T::constant(-0.3) - obs[2usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
-            }
-            let v = obs[2usize] - T::constant(0.3);
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
-            }
-            finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
-                & finite(&obs_jac);
-            self.obs[k] = obs;
-            self.obs_jac[k] = obs_jac;
-            self.xbar[k + 1] = next;
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
         }
-        if !finite_model {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
-        let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
-        for k in (0..25usize).rev() {
-            let obs = &self.obs[k];
-            let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
-            dy[0usize] += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
-            dy[1usize] += T::constant(20.0) * (obs[1usize] - reference.track[k][1usize]);
-            let v = T::constant(-0.3) - obs[2usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                dy[2usize]
-                    += -<T as ::mpc_runtime::Real>::ONE
-                        * (T::constant(100.0) + T::constant(2.0) * v);
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 2usize]; 3usize],
+            state: &VesselState<T>,
+            reference: &VesselReference<T>,
+            params: &VesselParams<T>,
+        ) -> Result<(T, [[T; 2usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..25usize {
+                let (next, jac) = Vessel::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(2usize)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = Vessel::observe(&next, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                let v = T::constant(-0.3) - obs[2usize];
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
+                }
+                let v = obs[2usize] - T::constant(0.3);
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
+                }
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
             }
-            let v = obs[2usize] - T::constant(0.3);
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                dy[2usize]
-                    += <T as ::mpc_runtime::Real>::ONE
-                        * (T::constant(100.0) + T::constant(2.0) * v);
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
             }
-            let c: [[T; 6usize]; 3usize] = [
-                [
-                    T::constant(1.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                ],
-                [
-                    T::constant(0.0),
-                    T::constant(1.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                ],
-                [
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(1.0),
-                ],
-            ];
-            for o in 0..3usize {
-                for i in 0..6usize {
-                    lambda[i] += dy[o] * c[o][i];
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            for k in (0..25usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+                dy[0usize]
+                    += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += T::constant(20.0) * (obs[1usize] - reference.track[k][1usize]);
+                let v = T::constant(-0.3) - obs[2usize];
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    dy[2usize]
+                        += -<T as ::mpc_runtime::Real>::ONE
+                            * (T::constant(100.0) + T::constant(2.0) * v);
+                }
+                let v = obs[2usize] - T::constant(0.3);
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    dy[2usize]
+                        += <T as ::mpc_runtime::Real>::ONE
+                            * (T::constant(100.0) + T::constant(2.0) * v);
+                }
+                let c: [[T; 6usize]; 3usize] = [
+                    [
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(1.0),
+                    ],
+                ];
+                for o in 0..3usize {
+                    for i in 0..6usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                let b: [[T; 2usize]; 6usize] = [
+                    [self.jac[k][20usize], self.jac[k][21usize]],
+                    [self.jac[k][22usize], self.jac[k][23usize]],
+                    [self.jac[k][24usize], self.jac[k][25usize]],
+                    [self.jac[k][26usize], self.jac[k][27usize]],
+                    [self.jac[k][28usize], self.jac[k][29usize]],
+                    [self.jac[k][30usize], self.jac[k][31usize]],
+                ];
+                let m = k.min(2usize);
+                for i in 0..2usize {
+                    for r in 0..6usize {
+                        grad[m * 2usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 6usize]; 6usize] = [
+                    [
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        self.jac[k][0usize],
+                        self.jac[k][1usize],
+                        self.jac[k][2usize],
+                        self.jac[k][3usize],
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        self.jac[k][4usize],
+                        self.jac[k][5usize],
+                        self.jac[k][6usize],
+                        self.jac[k][7usize],
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        self.jac[k][8usize],
+                        self.jac[k][9usize],
+                        self.jac[k][10usize],
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        self.jac[k][11usize],
+                        self.jac[k][12usize],
+                        self.jac[k][13usize],
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        self.jac[k][14usize],
+                        self.jac[k][15usize],
+                        self.jac[k][16usize],
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        self.jac[k][17usize],
+                        self.jac[k][18usize],
+                        self.jac[k][19usize],
+                    ],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..6usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 2usize + 0usize]
+                    += T::constant(0.002) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
                 }
             }
-            let b: [[T; 2usize]; 6usize] = [
-                [self.jac[k][20usize], self.jac[k][21usize]],
-                [self.jac[k][22usize], self.jac[k][23usize]],
-                [self.jac[k][24usize], self.jac[k][25usize]],
-                [self.jac[k][26usize], self.jac[k][27usize]],
-                [self.jac[k][28usize], self.jac[k][29usize]],
-                [self.jac[k][30usize], self.jac[k][31usize]],
-            ];
-            let m = k.min(2usize);
-            for i in 0..2usize {
-                for r in 0..6usize {
-                    grad[m * 2usize + i] += b[r][i] * lambda[r];
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 2usize + 1usize]
+                    += T::constant(0.02) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.0) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.0) * (moves[j][1usize] - previous);
                 }
             }
-            let a: [[T; 6usize]; 6usize] = [
-                [
-                    T::constant(1.0),
-                    T::constant(0.0),
-                    self.jac[k][0usize],
-                    self.jac[k][1usize],
-                    self.jac[k][2usize],
-                    self.jac[k][3usize],
-                ],
-                [
-                    T::constant(0.0),
-                    T::constant(1.0),
-                    self.jac[k][4usize],
-                    self.jac[k][5usize],
-                    self.jac[k][6usize],
-                    self.jac[k][7usize],
-                ],
-                [
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(1.0),
-                    self.jac[k][8usize],
-                    self.jac[k][9usize],
-                    self.jac[k][10usize],
-                ],
-                [
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    self.jac[k][11usize],
-                    self.jac[k][12usize],
-                    self.jac[k][13usize],
-                ],
-                [
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    self.jac[k][14usize],
-                    self.jac[k][15usize],
-                    self.jac[k][16usize],
-                ],
-                [
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    T::constant(0.0),
-                    self.jac[k][17usize],
-                    self.jac[k][18usize],
-                    self.jac[k][19usize],
-                ],
-            ];
-            lambda = ::core::array::from_fn(|i| {
-                let mut s = <T as ::mpc_runtime::Real>::ZERO;
-                for r in 0..6usize {
-                    s += a[r][i] * lambda[r];
-                }
-                s
-            });
-        }
-        for j in 0..3usize {
-            let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            grad[j * 2usize + 0usize]
-                += T::constant(0.002) * (moves[j][0usize] - uref[0usize])
-                    + T::constant(0.0) * (moves[j][0usize] - previous);
-            if j > 0 {
-                grad[(j - 1) * 2usize + 0usize]
-                    -= T::constant(0.0) * (moves[j][0usize] - previous);
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.001) * e * e + T::constant(0.0) * d * d;
             }
-        }
-        for j in 0..3usize {
-            let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            grad[j * 2usize + 1usize]
-                += T::constant(0.02) * (moves[j][1usize] - uref[1usize])
-                    + T::constant(0.0) * (moves[j][1usize] - previous);
-            if j > 0 {
-                grad[(j - 1) * 2usize + 1usize]
-                    -= T::constant(0.0) * (moves[j][1usize] - previous);
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
             }
-        }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.001) * e * e + T::constant(0.0) * d * d;
-        }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
-        }
-        if !finite(&grad) {
-            return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-        }
-        Ok((
-            cost,
-            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i])),
-        ))
-    }
-    #[inline(always)]
-    fn predict(
-        moves: &[[T; 2usize]; 3usize],
-        state: &VesselState<T>,
-        reference: &VesselReference<T>,
-        params: &VesselParams<T>,
-    ) -> (T, [[T; 6usize]; 25usize]) {
-        let p = params.scalars();
-        let uref = reference.input.to_array();
-        let uprev = reference.previous_input.to_array();
-        let mut cost = <T as ::mpc_runtime::Real>::ZERO;
-        let mut x = state.to_array();
-        let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 25usize];
-        for k in 0..25usize {
-            x = Vessel::step(&x, &moves[k.min(2usize)], &p);
-            states[k] = x;
-            let obs = Vessel::observed(&x, &p);
-            let e = obs[0usize] - reference.track[k][0usize];
-            cost += T::constant(10.0) * e * e;
-            let e = obs[1usize] - reference.track[k][1usize];
-            cost += T::constant(10.0) * e * e;
-            let v = T::constant(-0.3) - obs[2usize];
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
             }
-            let v = obs[2usize] - T::constant(0.3);
-            if v > <T as ::mpc_runtime::Real>::ZERO {
-                cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
-            }
-        }
-        for j in 0..3usize {
-            let e = moves[j][0usize] - uref[0usize];
-            let d = moves[j][0usize]
-                - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
-            cost += T::constant(0.001) * e * e + T::constant(0.0) * d * d;
-        }
-        for j in 0..3usize {
-            let e = moves[j][1usize] - uref[1usize];
-            let d = moves[j][1usize]
-                - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
-            cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
-        }
-        (cost, states)
-    }
-    fn states(&self) -> [[T; 6usize]; 25usize] {
-        ::core::array::from_fn(|k| self.xbar[k + 1])
-    }
-}
-impl Vessel {
-    /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-    pub fn new() -> Self {
-        Self::default()
-    }
-    /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
-    /// derivatives, condensing), counted in the macro (a penalty over an array for
-    /// one entry).
-    pub const GENERATED_OPERATIONS: usize = 63036usize;
-    /// Arithmetic operations of one adjoint gradient with the objective (the
-    /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
-    pub const GRADIENT_OPERATIONS: usize = 55748usize;
-    /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
-    pub const OBJECTIVE_OPERATIONS: usize = 8661usize;
-    /// Whether the condensing code is unrolled over the stages (else a loop).
-    pub const UNROLLED: bool = false;
-}
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for Vessel<T> {
-    fn default() -> Self {
-        Self {
-            solver: ::mpc_runtime::__private::Solver::new(VesselKernels::default()),
-        }
-    }
-}
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
-    /// Forgets the previous solution: the next solve starts cold, from zero moves.
-    pub fn reset(&mut self) {
-        self.solver.reset();
-    }
-    /// The moves of the last successful solve.
-    pub fn moves(&self) -> [VesselInput<T>; 3usize] {
-        self.solver.moves().map(VesselInput::from_array)
-    }
-    ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
-    pub fn start_moves(&self) -> [VesselInput<T>; 3usize] {
-        self.solver.start_moves().map(VesselInput::from_array)
-    }
-    ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
-    pub fn set_moves(&mut self, moves: &[VesselInput<T>; 3usize]) {
-        self.solver.set_start(moves.map(|m| m.to_array()));
-    }
-    /// The QP of the last linearisation (the tests compare it with the witness's); after
-    /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
-    pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 56usize, 50usize> {
-        self.solver.qp()
-    }
-    /// The QP a solve would build at `moves`: the model linearised and condensed along
-    /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
-    /// at the iterate before its answer when it stopped on the gradient alone).
-    /// Changes the linearisation, not the moves or the warm start.
-    pub fn qp_at(
-        &mut self,
-        state: &VesselState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &VesselReference<T>,
-        params: &VesselParams<T>,
-    ) -> Result<
-        &::mpc_runtime::qp::QpProblem<T, 56usize, 50usize>,
-        ::mpc_runtime::mpc::SolveError,
-    > {
-        self.solver.qp_at(moves, state, reference, params)
-    }
-    /// The objective of `moves` from `state`: the cost of the declared problem with
-    /// the model simulated, the soft bounds' slacks at their smallest (the
-    /// violations), and the penalties summed over their arrays' entries.
-    pub fn objective(
-        state: &VesselState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &VesselReference<T>,
-        params: &VesselParams<T>,
-    ) -> T {
-        <VesselKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            2usize,
-            3usize,
-            56usize,
-            50usize,
-        >>::predict(moves, state, reference, params)
-            .0
-    }
-    /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
-    /// where the objective is differentiable (a soft bound exactly at its limit takes
-    /// the side without its slack), by the adjoint: one pass simulating `moves` with
-    /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
-    /// gradient back. Overwrites the controller's linearisation (not its moves).
-    pub fn objective_gradient(
-        &mut self,
-        state: &VesselState<T>,
-        moves: &[[T; 2usize]; 3usize],
-        reference: &VesselReference<T>,
-        params: &VesselParams<T>,
-    ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
-        <VesselKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            2usize,
-            3usize,
-            56usize,
-            50usize,
-        >>::check(state, reference, params)?;
-        let (_, grad) = <VesselKernels<
-            T,
-        > as ::mpc_runtime::__private::Kernels<
-            T,
-            2usize,
-            3usize,
-            56usize,
-            50usize,
-        >>::value_and_gradient(
-            &mut self.solver.kernels,
-            moves,
-            state,
-            reference,
-            params,
-        )?;
-        let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
-        flat.copy_from_slice(grad.as_flattened());
-        Ok(flat)
-    }
-    ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
-    pub fn solve(
-        &mut self,
-        state: &VesselState<T>,
-        reference: &VesselReference<T>,
-        params: &VesselParams<T>,
-    ) -> Result<VesselStep<T>, ::mpc_runtime::mpc::SolveError> {
-        self.solver
-            .solve_once(::mpc_runtime::mpc::WarmStart::Shift, state, reference, params)
-            .map(::mpc_runtime::__private::step)
-    }
-}
-#[allow(clippy::identity_op)]
-impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ::mpc_runtime::mpc::Controller<T>
-for Vessel<T> {
-    fn solve_flat(
-        &mut self,
-        a: &::mpc_runtime::mpc::Arguments<'_, T>,
-        decision: &mut [T],
-    ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
-        let lengths = [
-            (a.state.len(), 6usize),
-            (a.track.len(), 50usize),
-            (a.input_reference.len(), 2usize),
-            (a.previous_input.len(), 2usize),
-            (a.params.len(), 2usize),
-            (decision.len(), 56usize),
-        ];
-        if lengths.iter().any(|(got, want)| got != want) {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        let reference = VesselReference {
-            track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
-                a.track[k * 2usize + c]
-            })),
-            input: VesselInput::from_array(
-                ::core::array::from_fn(|i| a.input_reference[i]),
-            ),
-            previous_input: VesselInput::from_array(
-                ::core::array::from_fn(|i| a.previous_input[i]),
-            ),
-        };
-        let state = VesselState::from_array(::core::array::from_fn(|i| a.state[i]));
-        let params = VesselParams::from_scalars(::core::array::from_fn(|i| a.params[i]));
-        if !a.arrays.is_empty() {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        let step = self.solve(&state, &reference, &params)?;
-        for (j, m) in step.moves.iter().enumerate() {
-            for (i, v) in m.to_array().iter().enumerate() {
-                decision[j * 2usize + i] = *v;
-            }
-        }
-        for (s, v) in step.slacks.iter().enumerate() {
-            decision[6usize + s] = *v;
-        }
-        Ok(::mpc_runtime::mpc::Outcome {
-            status: step.status,
-            iterations: step.iterations,
-            qp_iterations: step.qp_iterations,
-            kkt_residual: step.kkt_residual,
-            objective: step.objective,
-            step_length: step.step_length,
-        })
-    }
-    fn set_moves_flat(
-        &mut self,
-        moves: &[T],
-    ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
-        if moves.len() != 6usize {
-            return Err(::mpc_runtime::mpc::SolveError::Dimensions);
-        }
-        self.solver
-            .set_start(
+            Ok((
+                cost,
                 ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
-                    moves[j * 2usize + i]
+                    grad[j * 2usize + i]
                 })),
+            ))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 2usize]; 3usize],
+            state: &VesselState<T>,
+            reference: &VesselReference<T>,
+            params: &VesselParams<T>,
+        ) -> (T, [[T; 6usize]; 25usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 25usize];
+            for k in 0..25usize {
+                x = Vessel::step(&x, &moves[k.min(2usize)], &p);
+                states[k] = x;
+                let obs = Vessel::observed(&x, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                let v = T::constant(-0.3) - obs[2usize];
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
+                }
+                let v = obs[2usize] - T::constant(0.3);
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(100.0) * v + T::constant(1.0) * v * v;
+                }
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.001) * e * e + T::constant(0.0) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            (cost, states)
+        }
+        fn states(&self) -> [[T; 6usize]; 25usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl Vessel {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 63036usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 55748usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 8661usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = false;
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for Vessel<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private::Solver::new(VesselKernels::default()),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [VesselInput<T>; 3usize] {
+            self.solver.moves().map(VesselInput::from_array)
+        }
+        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        pub fn start_moves(&self) -> [VesselInput<T>; 3usize] {
+            self.solver.start_moves().map(VesselInput::from_array)
+        }
+        ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+        pub fn set_moves(&mut self, moves: &[VesselInput<T>; 3usize]) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 56usize, 50usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &VesselState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &VesselReference<T>,
+            params: &VesselParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 56usize, 50usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &VesselState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &VesselReference<T>,
+            params: &VesselParams<T>,
+        ) -> T {
+            <VesselKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                56usize,
+                50usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &VesselState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &VesselReference<T>,
+            params: &VesselParams<T>,
+        ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
+            <VesselKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                56usize,
+                50usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <VesselKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                56usize,
+                50usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &VesselState<T>,
+            reference: &VesselReference<T>,
+            params: &VesselParams<T>,
+        ) -> Result<VesselStep<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_once(
+                    ::mpc_runtime::mpc::WarmStart::Shift,
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for Vessel<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 6usize),
+                (a.track.len(), 50usize),
+                (a.input_reference.len(), 2usize),
+                (a.previous_input.len(), 2usize),
+                (a.params.len(), 2usize),
+                (decision.len(), 56usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = VesselReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 2usize + c]
+                })),
+                input: VesselInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: VesselInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = VesselState::from_array(::core::array::from_fn(|i| a.state[i]));
+            let params = VesselParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
             );
-        Ok(())
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 2usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[6usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 6usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 2usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn reset(&mut self) {
+            Vessel::reset(self)
+        }
     }
-    fn reset(&mut self) {
-        Vessel::reset(self)
-    }
-}
+};

@@ -9,6 +9,7 @@
 //! - [`Scalar`]: the number types model equations run in (`f64`, `f32`, [`Dual`]).
 //! - `reference` (feature `reference`, needs `std`): the generic, runtime-sized witness path
 //!   through Clarabel that generated solvers are checked against.
+#![deny(clippy::too_many_lines)]
 #![no_std]
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]

@@ -6,6 +6,7 @@
 //! [`condense`] (the stacked prediction and the condensed QP, as graph nodes) -> [`emit`]
 //! (Rust code: records, model functions, the problem description, the controller).
 //! [`formula`] reads run-time formulas in the same language.
+#![deny(clippy::too_many_lines)]
 
 pub mod condense;
 pub mod emit;

@@ -71,7 +71,8 @@ pub fn controller(model: &Model) -> syn::Result<TokenStream> {
         }
     };
     let solver = solver::solver(model, &layout, &functions)?;
-    let (solver_fields, solver_impl) = (&solver.fields, &solver.items);
+    let (solver_fields, solver_types, solver_impl) = (&solver.fields, &solver.types, &solver.items);
+    let (record_types, record_impls) = (&records.types, &records.impls);
     let name = &model.name;
     let vis = &model.vis;
     let attrs = &model.attrs;
@@ -92,7 +93,14 @@ pub fn controller(model: &Model) -> syn::Result<TokenStream> {
             #solver_fields
         }
 
-        #records
+        #record_types
+        #solver_types
+
+        // The generated arithmetic and its index loops as they are written (`x * 1.0`,
+        // `j * 1 + i`), parameters a function may not use, accumulators it may not change.
+        #[allow(clippy::all, unused_variables, unused_mut)]
+        const _: () = {
+        #record_impls
 
         impl #name {
             #dimensions
@@ -124,7 +132,6 @@ pub fn controller(model: &Model) -> syn::Result<TokenStream> {
                 y.copy_from_slice(&#name::outputs(&x, &p));
             }
 
-            #[allow(unused_variables)]
             fn penalty<S: ::mpc_runtime::Scalar>(j: usize, x: &[S], p: &[S], entry: &[S]) -> S {
                 let x: [S; #ns] = ::core::array::from_fn(|i| x[i]);
                 let p: [S; #np] = ::core::array::from_fn(|i| p[i]);
@@ -133,6 +140,7 @@ pub fn controller(model: &Model) -> syn::Result<TokenStream> {
         }
 
         #solver_impl
+        };
     })
 }
 
@@ -366,7 +374,6 @@ impl ModelFunctions {
                 )
             }
         );
-        let allow = quote!(#[allow(unused_variables, clippy::all)]);
         // Inlined where the solver calls them; the step only while it is small, since the
         // objective's stage loop calls it and a long one is better left a call.
         let inline = quote!(#[inline]);
@@ -392,21 +399,21 @@ impl ModelFunctions {
             let gdoc = format!("Penalty {j}'s value and gradient (what the objective's gradient sums), without its Hessian.");
             quote! {
                 #[doc = #doc]
-                #allow #inline
+                #inline
                 pub fn #fname<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np], e: &[S; #nf]) -> (S, [S; #na], [S; #nh]) {
                     #b
                     (#value, [ #( #grad ),* ], [ #( #hess ),* ])
                 }
 
                 #[doc = #vdoc]
-                #allow #inline
+                #inline
                 pub fn #vname<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np], e: &[S; #nf]) -> S {
                     #vb
                     #vv
                 }
 
                 #[doc = #gdoc]
-                #allow #inline
+                #inline
                 pub fn #gname<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np], e: &[S; #nf]) -> (S, [S; #na]) {
                     #gb
                     (#gv0, [ #( #gvr ),* ])
@@ -417,27 +424,26 @@ impl ModelFunctions {
             #( #penalties )*
 
             #[doc = #rhs_doc]
-            #allow
             pub fn dynamics<S: ::mpc_runtime::Scalar>(x: &[S; #ns], u: &[S; #nu], p: &[S; #np]) -> [S; #ns] #rhs
 
             /// The discrete model over one sample: the declared dynamics, discretised.
-            #allow #inline_step
+            #inline_step
             pub fn step<S: ::mpc_runtime::Scalar>(x: &[S; #ns], u: &[S; #nu], p: &[S; #np]) -> [S; #ns] #step
 
             /// The declared outputs.
-            #allow #inline
+            #inline
             pub fn outputs<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np]) -> [S; #nout] #outputs
 
             #[doc = #lin_doc]
-            #allow #inline
+            #inline
             pub fn linearize<S: ::mpc_runtime::Scalar>(x: &[S; #ns], u: &[S; #nu], p: &[S; #np]) -> ([S; #ns], [S; #nj]) #lin
 
             #[doc = #obs_doc]
-            #allow #inline
+            #inline
             pub fn observe<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np]) -> ([S; #no], [S; #noj]) #obs
 
             /// The observed quantities alone (what the objective needs).
-            #allow #inline
+            #inline
             pub fn observed<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np]) -> [S; #no] #observed
         }
     }

@@ -8,8 +8,31 @@ use syn::Ident;
 use crate::condense::Layout;
 use crate::model::Model;
 
-/// A record of scalars named `fields`, with `to_array` and `from_array`.
-fn record(ty: &Ident, fields: &[Ident], doc: &str, vis: &syn::Visibility) -> TokenStream {
+/// The type definitions of a controller's records and their impls apart: the impls go into
+/// the expansion's one block that carries its allow list.
+#[derive(Default)]
+pub struct Records {
+    /// The record types.
+    pub types: TokenStream,
+    /// Their impls.
+    pub impls: TokenStream,
+}
+
+impl Records {
+    fn add(&mut self, (types, impls): (TokenStream, TokenStream)) {
+        self.types.extend(types);
+        self.impls.extend(impls);
+    }
+}
+
+/// A record of scalars named `fields` (each a `kind`, for its doc), with `to_array` and
+/// `from_array`.
+fn record(
+    ty: &Ident,
+    fields: &[Ident],
+    (doc, kind): (&str, &str),
+    vis: &syn::Visibility,
+) -> (TokenStream, TokenStream) {
     // A record without fields still names its scalar type.
     let marker = fields.is_empty().then(|| {
         quote! {
@@ -22,14 +45,16 @@ fn record(ty: &Ident, fields: &[Ident], doc: &str, vis: &syn::Visibility) -> Tok
         .then(|| quote!(_scalar: ::core::marker::PhantomData,));
     let n = fields.len();
     let k = 0..n;
-    quote! {
+    let field_docs = fields.iter().map(|f| format!("{kind} `{f}`."));
+    let types = quote! {
         #[doc = #doc]
         #[derive(Clone, Copy, Debug, Default, PartialEq)]
         #vis struct #ty<S = f64> {
-            #( #[allow(missing_docs)] pub #fields: S, )*
+            #( #[doc = #field_docs] pub #fields: S, )*
             #marker
         }
-
+    };
+    let impls = quote! {
         impl<S: Copy> #ty<S> {
             /// The values in declaration order.
             pub fn to_array(&self) -> [S; #n] {
@@ -37,7 +62,6 @@ fn record(ty: &Ident, fields: &[Ident], doc: &str, vis: &syn::Visibility) -> Tok
             }
 
             /// The record of values in declaration order.
-            #[allow(unused_variables)]
             pub fn from_array(values: [S; #n]) -> Self {
                 Self { #( #fields: values[#k], )* #marker_init }
             }
@@ -52,7 +76,8 @@ fn record(ty: &Ident, fields: &[Ident], doc: &str, vis: &syn::Visibility) -> Tok
                 #ty::from_array(values)
             }
         }
-    }
+    };
+    (types, impls)
 }
 
 pub(crate) fn camel(name: &Ident) -> String {
@@ -144,23 +169,24 @@ impl Shapes {
 }
 
 /// All records of one controller.
-pub fn records(shapes: &Shapes) -> TokenStream {
+pub fn records(shapes: &Shapes) -> Records {
     let name = &shapes.name;
     let vis = &shapes.vis;
     let state = shapes.type_name("State");
     let input = shapes.type_name("Input");
     let params = shapes.type_name("Params");
     let reference = shapes.type_name("Reference");
-    let mut out = record(
+    let mut out = Records::default();
+    out.add(record(
         &state,
         &shapes.states,
-        &format!("The states of [`{name}`], by name."),
+        (&format!("The states of [`{name}`], by name."), "State"),
         vis,
-    );
-    out.extend(record(
+    ));
+    out.add(record(
         &input,
         &shapes.inputs,
-        &format!("The inputs of [`{name}`], by name."),
+        (&format!("The inputs of [`{name}`], by name."), "Input"),
         vis,
     ));
     // Params: the scalars, then one `Slots` per array of records.
@@ -168,10 +194,13 @@ pub fn records(shapes: &Shapes) -> TokenStream {
     let mut arrays = Vec::new();
     for (array, capacity, fields) in &shapes.arrays {
         let entry = format_ident!("{}{}Entry", name, camel(array));
-        out.extend(record(
+        out.add(record(
             &entry,
             fields,
-            &format!("One entry of [`{name}`]'s run-time array `{array}`."),
+            (
+                &format!("One entry of [`{name}`]'s run-time array `{array}`."),
+                "Field",
+            ),
             vis,
         ));
         arrays.push((array.clone(), entry, *capacity));
@@ -196,15 +225,17 @@ pub fn records(shapes: &Shapes) -> TokenStream {
     let marker_default = (scalars.is_empty() && arrays.is_empty())
         .then(|| quote!(_scalar: ::core::marker::PhantomData,));
     let params_doc = format!("The run-time parameters of [`{name}`], given at each solve.");
-    out.extend(quote! {
+    let scalar_docs = scalars.iter().map(|f| format!("Run-time parameter `{f}`."));
+    out.types.extend(quote! {
         #[doc = #params_doc]
         #[derive(Clone, Copy, Debug, PartialEq)]
         #vis struct #params<S = f64> {
-            #( #[allow(missing_docs)] pub #scalars: S, )*
+            #( #[doc = #scalar_docs] pub #scalars: S, )*
             #( #array_fields )*
             #marker
         }
-
+    });
+    out.impls.extend(quote! {
         impl<S: Copy + Default> Default for #params<S> {
             fn default() -> Self {
                 Self {
@@ -224,7 +255,6 @@ pub fn records(shapes: &Shapes) -> TokenStream {
 
         impl<S: Copy + Default> #params<S> {
             /// Parameters with these scalars (in declaration order) and empty arrays.
-            #[allow(unused_variables)]
             pub fn from_scalars(values: [S; #np]) -> Self {
                 Self { #( #scalars: values[#scalar_index], )* #rest }
             }
@@ -246,7 +276,7 @@ pub fn records(shapes: &Shapes) -> TokenStream {
          (`k = 0..{npred}`), over the columns `[{}]`.",
         columns.join(", ")
     );
-    out.extend(quote! {
+    out.types.extend(quote! {
         #[doc = #ref_doc]
         #[derive(Clone, Copy, Debug, PartialEq)]
         #vis struct #reference<S = f64> {
@@ -257,7 +287,8 @@ pub fn records(shapes: &Shapes) -> TokenStream {
             /// The input applied before this step: the increments' starting point.
             pub previous_input: #input<S>,
         }
-
+    });
+    out.impls.extend(quote! {
         impl<S: Copy + Default> Default for #reference<S> {
             fn default() -> Self {
                 Self {
@@ -279,7 +310,7 @@ pub fn records(shapes: &Shapes) -> TokenStream {
     let step = shapes.type_name("Step");
     let (nc, nsl) = (shapes.control, shapes.slacks);
     let step_doc = format!("The answer of [`{name}::solve`].");
-    out.extend(quote! {
+    out.types.extend(quote! {
         #[doc = #step_doc]
         #vis type #step<T = f64> =
             ::mpc_runtime::mpc::Step<T, #input<T>, [#state<T>; #npred], #nc, #nsl>;

@@ -28,10 +28,12 @@ use crate::symbolic::Id;
 /// is where the instance is small.
 pub const UNROLL_THRESHOLD: usize = 5_000;
 
-/// The controller's struct fields and its `impl` blocks.
+/// The controller's struct fields, its kernels' workspace type and its `impl` blocks.
 pub struct Solver {
     /// Fields of the controller struct.
     pub fields: TokenStream,
+    /// The kernels' workspace struct.
+    pub types: TokenStream,
     /// `impl` blocks.
     pub items: TokenStream,
 }
@@ -720,7 +722,7 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
     let fields = quote! {
         solver: ::mpc_runtime::__private::Solver<T, #kernel_ty<T>, #backend, #nu, #nc, #nuc, #n, #m>,
     };
-    let kernel_items = kernels.emit();
+    let (types, kernel_items) = kernels.emit();
     let constants = controller_constants(
         model,
         layout,
@@ -743,7 +745,11 @@ pub fn solver(model: &Model, layout: &Layout, f: &ModelFunctions) -> syn::Result
         #methods
         #flat
     };
-    Ok(Solver { fields, items })
+    Ok(Solver {
+        fields,
+        types,
+        items,
+    })
 }
 
 /// The rows of `L^-1` of mode `qp`'s constant Hessian (the moves' block and the slacks'
@@ -800,7 +806,6 @@ fn controller_constants(
         });
         quote! {
             /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`: the moves' block.
-            #[allow(clippy::all)]
             const FACTOR: [[f64; #nuc]; #nuc] = [ #( #rows ),* ];
             /// The slacks' diagonal of `L^-1`: per soft side, its stages and their value.
             const SLACK_FACTOR: &[(usize, f64)] = &[ #( #runs ),* ];
@@ -999,7 +1004,8 @@ struct KernelCode<'a> {
 }
 
 impl KernelCode<'_> {
-    fn emit(&self) -> TokenStream {
+    /// The workspace struct, and its impls.
+    fn emit(&self) -> (TokenStream, TokenStream) {
         let x = self.x;
         let (name, kernels, kernels_trait) = (&x.name, &x.kernels, &x.kernels_trait);
         let (state, reference, params) = (&x.state, &x.reference, &x.params);
@@ -1029,20 +1035,20 @@ impl KernelCode<'_> {
             self.gradient(),
             self.predict(),
         ];
-        quote! {
+        let types = quote! {
             #[doc = #doc]
             #[derive(Clone, Debug)]
             struct #kernels<T> {
                 #fields
             }
-
+        };
+        let impls = quote! {
             impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for #kernels<T> {
                 fn default() -> Self {
                     Self { #defaults }
                 }
             }
 
-            #[allow(clippy::all, unused_variables, unused_mut)]
             impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> #kernels_trait for #kernels<T> {
                 type State = #state<T>;
                 type Reference = #reference<T>;
@@ -1061,7 +1067,8 @@ impl KernelCode<'_> {
                     ::core::array::from_fn(|k| self.xbar[k + 1])
                 }
             }
-        }
+        };
+        (types, impls)
     }
 
     /// The workspace's fields and their zero values.
@@ -1755,8 +1762,6 @@ fn flat_impl(model: &Model, layout: &Layout, f: &ModelFunctions, x: &Names) -> T
         .collect();
     let npar = f.params;
     let flat = quote! {
-        // Index arithmetic over the emitted sizes (`j * 1 + i` for one input).
-        #[allow(clippy::identity_op)]
         impl<T: #real + #rt::Scalar> #rt::mpc::Controller<T> for #name<T> {
             fn solve_flat(
                 &mut self,

@@ -14,6 +14,7 @@ use crate::parse::{Section, Spec};
 pub fn stubs(spec: &Spec) -> TokenStream {
     let shapes = shapes(spec);
     let (records, dimensions) = (records(&shapes), shapes.dimensions());
+    let (record_types, record_impls) = (&records.types, &records.impls);
     let (name, vis, attrs) = (&spec.name, &spec.vis, &spec.attrs);
     let ty = |suffix: &str| format_ident!("{}{}", name, suffix);
     let (state, input, params, reference, step) = (
@@ -40,7 +41,11 @@ pub fn stubs(spec: &Spec) -> TokenStream {
             _scalar: ::core::marker::PhantomData<T>,
         }
 
-        #records
+        #record_types
+
+        #[allow(unused_variables)]
+        const _: () = {
+        #record_impls
 
         impl #name {
             #dimensions
@@ -87,6 +92,7 @@ pub fn stubs(spec: &Spec) -> TokenStream {
                 #absent
             }
         }
+        };
     }
 }
 
