@@ -21,6 +21,7 @@ pub use sqp::SqpSettings;
 use crate::mpc::{SolveError, WarmStart};
 use crate::qp::QpProblem;
 use crate::real::Real;
+use answer::Run;
 
 /// A controller's solver: its kernels `K`, the condensed QP and its solver `Q`, the moves
 /// and the QP's last answer. It lives inside the controller, so a solve allocates nothing.
@@ -212,10 +213,21 @@ where
         (stat.max(compl) / grad_norm).max(primal)
     }
 
-    /// Takes the moves the solve starts from and the working set a failed solve puts back.
-    fn begin(&mut self) -> Q::WorkingSet {
+    /// The start of every solve: the arguments checked, the QP linearised at the moves the
+    /// solve starts from; the run so far and the working set a failed solve puts back.
+    fn begin(
+        &mut self,
+        state: &K::State,
+        reference: &K::Reference,
+        params: &K::Params,
+    ) -> Result<(Run<T>, Q::WorkingSet), SolveError> {
+        K::check(state, reference, params)?;
         self.ubar = self.start;
-        self.backend.working_set()
+        let set = self.backend.working_set();
+        match self.linearize_at(state, reference, params) {
+            Ok(merit) => Ok((Run::new(merit, K::LINEARIZATION_OPERATIONS), set)),
+            Err(e) => self.fail(&set, e),
+        }
     }
 
     /// `Err(error)`, the working set the solve started from put back.

@@ -1,7 +1,7 @@
 //! One QP per call (modes `qp`, `ltv`, `rti`): the model linearised along the warm start,
 //! condensed, and the QP's answer taken whole (one real-time iteration).
 
-use super::answer::{Answer, AnswerAt, Run};
+use super::answer::{Answer, AnswerAt};
 use super::{Kernels, QpBackend, Solver};
 use crate::mpc::{SolveError, WarmStart};
 use crate::qp::QpStatus;
@@ -25,13 +25,7 @@ where
         reference: &K::Reference,
         params: &K::Params,
     ) -> Result<Answer<T, K::States, NU, NC, NSL>, SolveError> {
-        K::check(state, reference, params)?;
-        let set = self.begin();
-        let merit = match self.linearize_at(state, reference, params) {
-            Ok(merit) => merit,
-            Err(e) => return self.fail(&set, e),
-        };
-        let mut run = Run::new(merit, K::LINEARIZATION_OPERATIONS);
+        let (mut run, set) = self.begin(state, reference, params)?;
         let solution = *self.backend.solve_qp(&self.qp, self.kernels.factor());
         run.qp_operations = self.backend.qp_operations();
         run.qp_iterations = solution.iterations;

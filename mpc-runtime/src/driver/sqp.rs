@@ -62,13 +62,7 @@ where
         reference: &K::Reference,
         params: &K::Params,
     ) -> Result<Answer<T, K::States, NU, NC, NSL>, SolveError> {
-        K::check(state, reference, params)?;
-        let set = self.begin();
-        let merit = match self.linearize_at(state, reference, params) {
-            Ok(merit) => merit,
-            Err(e) => return self.fail(&set, e),
-        };
-        let mut run = Run::new(merit, K::LINEARIZATION_OPERATIONS);
+        let (mut run, set) = self.begin(state, reference, params)?;
         let tol = T::from_f64(settings.tol);
         // Whether the QP's Hessian has already served a step since its linearisation: right
         // after such a step the loop's own KKT check would repeat the one that sent it on.
