@@ -23,7 +23,7 @@ use asr_models::two_layer::TwoLayer;
 use criterion::{Criterion, criterion_group, criterion_main};
 use mpc_runtime::mpc::{Model, WarmStart};
 use mpc_runtime::reference::mpc::{StepData, solve as witness, sqp};
-use mpc_tests::asr::{Period, record, replanner_data, tracker_data};
+use mpc_tests::asr::{Period, record, record_a_then_b, replanner_data, tracker_data};
 use optimization_engine::Problem;
 use optimization_engine::constraints::Rectangle;
 use optimization_engine::core::ExitStatus;
@@ -41,9 +41,7 @@ const PANOC_TOLERANCES: [f64; 6] = [1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10];
 const PANOC_MAX_ITER: usize = 2000;
 
 fn periods() -> Vec<Period> {
-    let mut v = record(&Scenario::a(), RECORDED);
-    v.extend(record(&Scenario::b(), RECORDED));
-    v
+    record_a_then_b(RECORDED)
 }
 
 /// Writes the mean operation count of a group's generated solves for the table script.

@@ -170,9 +170,7 @@ fn main() {
         ),
         "replanner" => {
             // The ASR re-planner's solves of the benchmark's periods, replayed.
-            use asr_models::scenario::Scenario;
-            let mut periods = mpc_tests::asr::record(&Scenario::a(), 300);
-            periods.extend(mpc_tests::asr::record(&Scenario::b(), 300));
+            let periods = mpc_tests::asr::record_a_then_b(300);
             let mut c = asr_models::controllers::AsrReplanner::new();
             (0..count)
                 .map(|k| {
@@ -185,9 +183,7 @@ fn main() {
         }
         "tracker" => {
             // The ASR tracker's solves of the benchmark's periods, replayed.
-            use asr_models::scenario::Scenario;
-            let mut periods = mpc_tests::asr::record(&Scenario::a(), 300);
-            periods.extend(mpc_tests::asr::record(&Scenario::b(), 300));
+            let periods = mpc_tests::asr::record_a_then_b(300);
             let mut c = Box::new(asr_models::controllers::AsrTrackerRti::new());
             (0..count)
                 .map(|k| {

@@ -24,6 +24,7 @@ pub fn floor_eigenvalues<T: Real, const N: usize, const L: usize>(
     floor: T,
 ) -> [T; L] {
     debug_assert_eq!(L, N * (N + 1) / 2, "a packed lower triangle");
+    // Already packed for the closed form.
     if N == 2 {
         return floor_2(packed, floor);
     }
@@ -48,9 +49,15 @@ pub fn floor_eigenvalues<T: Real, const N: usize, const L: usize>(
     out
 }
 
-/// [`floor_eigenvalues`] on a whole symmetric matrix, in place: cyclic Jacobi sweeps until
-/// the off-diagonal part is at rounding, then `A = V diag(max(d, floor)) V'`.
+/// [`floor_eigenvalues`] on a whole symmetric matrix, in place: in closed form for `N = 2`,
+/// else cyclic Jacobi sweeps until the off-diagonal part is at rounding, then
+/// `A = V diag(max(d, floor)) V'`.
 fn floor_matrix<T: Real, const N: usize>(a: &mut [[T; N]; N], floor: T) {
+    if N == 2 {
+        let f = floor_2(&[a[0][0], a[1][0], a[1][1]], floor);
+        (a[0][0], a[1][0], a[0][1], a[1][1]) = (f[0], f[1], f[1], f[2]);
+        return;
+    }
     let mut v = [[T::ZERO; N]; N];
     for (i, row) in v.iter_mut().enumerate() {
         row[i] = T::ONE;
@@ -204,14 +211,6 @@ pub fn convexify_block<T: Real, const N: usize, const K: usize>(h: &mut [[T; N];
             block[a][b] = h[a][b];
             scale = scale.max(h[a][b].abs());
         }
-    }
-    if K == 2 {
-        let floored = floor_2(
-            &[block[0][0], block[1][0], block[1][1]],
-            T::from_f64(RELATIVE_FLOOR) * scale,
-        );
-        (h[0][0], h[1][0], h[0][1], h[1][1]) = (floored[0], floored[1], floored[1], floored[2]);
-        return;
     }
     floor_matrix(&mut block, T::from_f64(RELATIVE_FLOOR) * scale);
     for a in 0..K {

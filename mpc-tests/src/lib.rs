@@ -67,6 +67,13 @@ pub mod asr {
         pub track: TrackerSolve,
     }
 
+    /// The benchmarks' periods: the first `per_scenario` of scenario A, then of B.
+    pub fn record_a_then_b(per_scenario: usize) -> Vec<Period> {
+        let mut v = record(&Scenario::a(), per_scenario);
+        v.extend(record(&Scenario::b(), per_scenario));
+        v
+    }
+
     /// The first `periods` periods of `scenario` in the closed loop (fewer if it ends).
     pub fn record(scenario: &Scenario, periods: usize) -> Vec<Period> {
         let scenario = Scenario {

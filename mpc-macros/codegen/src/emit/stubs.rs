@@ -128,11 +128,10 @@ fn shapes(spec: &Spec) -> Shapes {
             }
             Section::Horizon(_, options) => {
                 for o in options {
-                    let v = o.value.value;
-                    let count = (v >= 1.0 && v.fract() == 0.0 && v <= 10_000.0).then_some(v);
+                    let count = crate::model::horizon_count(o.value.value);
                     match (o.name.to_string().as_str(), count) {
-                        ("prediction", Some(v)) => shapes.prediction = v as usize,
-                        ("control", Some(v)) => shapes.control = v as usize,
+                        ("prediction", Some(n)) => shapes.prediction = n,
+                        ("control", Some(n)) => shapes.control = n,
                         _ => {}
                     }
                 }

@@ -48,6 +48,11 @@ pub(crate) fn check_call(f: &Ident, arguments: usize) -> Result<(), String> {
     }
 }
 
+/// A horizon's length as written: a whole number from 1 to 10,000.
+pub(crate) fn horizon_count(v: f64) -> Option<usize> {
+    (v >= 1.0 && v.fract() == 0.0 && v <= 10_000.0).then_some(v as usize)
+}
+
 /// What a name in an expression stands for.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Symbol {
@@ -594,19 +599,18 @@ impl Model {
         let mut control = None;
         let mut invalid = false;
         for o in &options {
-            let v = o.value.value;
-            let valid = v >= 1.0 && v.fract() == 0.0 && v <= 10_000.0;
-            match o.name.to_string().as_str() {
-                "prediction" if valid => prediction = Some((v as usize, o.value.span)),
-                "control" if valid => control = Some((v as usize, o.value.span)),
-                "prediction" | "control" => {
+            let count = horizon_count(o.value.value);
+            match (o.name.to_string().as_str(), count) {
+                ("prediction", Some(n)) => prediction = Some((n, o.value.span)),
+                ("control", Some(n)) => control = Some((n, o.value.span)),
+                ("prediction" | "control", None) => {
                     invalid = true;
                     errors.push(
                         o.value.span,
                         format!("`{}` must be a positive integer", o.name),
                     );
                 }
-                other => errors.push(
+                (other, _) => errors.push(
                     o.name.span(),
                     format!("unknown option `{other}`: `horizon` takes `prediction` and `control`"),
                 ),
