@@ -209,7 +209,7 @@ fn replanner_step(c: &mut Criterion) {
     let gradient_of = RefCell::new(AsrReplanner::new());
     // `open` starts where the generated solve starts; `open_shift` from the previous moves
     // shifted by one stage, the other common warm start.
-    let same = <AsrReplanner>::DESCRIPTION.warm_start;
+    let same = <AsrReplanner>::DESCRIPTION.mode.warm_start();
     let contenders = [("open", same), ("open_shift", WarmStart::Shift)].map(|(label, start)| {
         (
             label,

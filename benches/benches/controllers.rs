@@ -244,7 +244,7 @@ fn vehicle<C: Model + Controller<f64> + Default>(
                 .chunks(nu)
                 .map(|m| m.to_vec())
                 .collect();
-            d.warm_start.apply(&mut start_moves);
+            d.mode.warm_start().apply(&mut start_moves);
             steps.push(StepData {
                 state: t.states[k].clone(),
                 track: vec![setup.goal.to_vec(); d.prediction],

@@ -447,8 +447,9 @@ const _: () = {
             mode: ::mpc_runtime::mpc::Mode::Sqp {
                 max_iter: 50usize,
                 tol: 0.00000001f64,
+                hessian: ::mpc_runtime::mpc::Hessian::Exact,
+                warm_start: ::mpc_runtime::mpc::WarmStart::Previous,
             },
-            warm_start: ::mpc_runtime::mpc::WarmStart::Previous,
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
             x: &[S],

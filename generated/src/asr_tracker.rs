@@ -2612,8 +2612,9 @@ const _: () = {
             ],
             penalties: &[],
             arrays: &[("obstacles", 8usize, &["x", "y", "radius"])],
-            mode: ::mpc_runtime::mpc::Mode::Rti,
-            warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+            mode: ::mpc_runtime::mpc::Mode::Rti {
+                warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+            },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
             x: &[S],
@@ -6927,8 +6928,9 @@ const _: () = {
             ],
             penalties: &[],
             arrays: &[("obstacles", 8usize, &["x", "y", "radius"])],
-            mode: ::mpc_runtime::mpc::Mode::Rti,
-            warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+            mode: ::mpc_runtime::mpc::Mode::Rti {
+                warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+            },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
             x: &[S],

@@ -536,8 +536,9 @@ const _: () = {
             ],
             penalties: &[],
             arrays: &[],
-            mode: ::mpc_runtime::mpc::Mode::Rti,
-            warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+            mode: ::mpc_runtime::mpc::Mode::Rti {
+                warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+            },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
             x: &[S],

@@ -308,7 +308,6 @@ const _: () = {
             penalties: &[],
             arrays: &[],
             mode: ::mpc_runtime::mpc::Mode::Qp,
-            warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
             x: &[S],

@@ -525,8 +525,9 @@ const _: () = {
             mode: ::mpc_runtime::mpc::Mode::Sqp {
                 max_iter: 200usize,
                 tol: 0.000000001f64,
+                hessian: ::mpc_runtime::mpc::Hessian::GaussNewton,
+                warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
             },
-            warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
             x: &[S],
@@ -2796,8 +2797,9 @@ const _: () = {
             mode: ::mpc_runtime::mpc::Mode::Sqp {
                 max_iter: 200usize,
                 tol: 0.000000001f64,
+                hessian: ::mpc_runtime::mpc::Hessian::Exact,
+                warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
             },
-            warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
             x: &[S],

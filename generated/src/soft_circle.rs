@@ -305,8 +305,9 @@ const _: () = {
             mode: ::mpc_runtime::mpc::Mode::Sqp {
                 max_iter: 60usize,
                 tol: 0.0000000001f64,
+                hessian: ::mpc_runtime::mpc::Hessian::GaussNewton,
+                warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
             },
-            warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
             x: &[S],

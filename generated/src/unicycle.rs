@@ -393,8 +393,9 @@ const _: () = {
             ],
             penalties: &[],
             arrays: &[],
-            mode: ::mpc_runtime::mpc::Mode::Ltv,
-            warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+            mode: ::mpc_runtime::mpc::Mode::Ltv {
+                warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+            },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
             x: &[S],
@@ -2216,8 +2217,9 @@ const _: () = {
             ],
             penalties: &[],
             arrays: &[],
-            mode: ::mpc_runtime::mpc::Mode::Ltv,
-            warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+            mode: ::mpc_runtime::mpc::Mode::Ltv {
+                warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+            },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
             x: &[S],

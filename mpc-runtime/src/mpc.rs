@@ -199,22 +199,66 @@ impl WarmStart {
     }
 }
 
-/// The solver mode.
+/// The Hessian of an SQP's QPs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Hessian {
+    /// Gauss-Newton for the squares, clipped Hessians for the penalties (the default).
+    GaussNewton,
+    /// The exact Hessian of the objective in the moves (the model's curvature too), its
+    /// eigenvalues floored so the QP stays convex.
+    Exact,
+}
+
+/// The solver mode, with the settings that belong to it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Mode {
     /// One QP, for a linear model.
     Qp,
-    /// One QP linearised along the previous solution (shifted, by default).
-    Ltv,
+    /// One QP linearised along the trajectory of the start moves.
+    Ltv {
+        /// Where the start moves come from.
+        warm_start: WarmStart,
+    },
     /// One real-time iteration per call.
-    Rti,
+    Rti {
+        /// Where the start moves come from.
+        warm_start: WarmStart,
+    },
     /// Sequential quadratic programming.
     Sqp {
         /// Iteration cap.
         max_iter: usize,
         /// Scaled KKT tolerance.
         tol: f64,
+        /// The QPs' Hessian.
+        hessian: Hessian,
+        /// Where the first iterate comes from.
+        warm_start: WarmStart,
     },
+}
+
+impl Mode {
+    /// How the next solve's start is taken from an answer's moves: a linear model's solve
+    /// does not use its start, which shifts as the default does.
+    pub const fn warm_start(&self) -> WarmStart {
+        match *self {
+            Mode::Qp => WarmStart::Shift,
+            Mode::Ltv { warm_start } | Mode::Rti { warm_start } | Mode::Sqp { warm_start, .. } => {
+                warm_start
+            }
+        }
+    }
+
+    /// Whether the QPs take the exact Hessian (`sqp(hessian = exact)`).
+    pub const fn exact_hessian(&self) -> bool {
+        matches!(
+            self,
+            Mode::Sqp {
+                hessian: Hessian::Exact,
+                ..
+            }
+        )
+    }
 }
 
 /// Everything about a controller's problem except its equations, which come through
@@ -252,10 +296,8 @@ pub struct Description {
     pub penalties: &'static [Option<usize>],
     /// Run-time arrays: name, capacity, field names.
     pub arrays: &'static [(&'static str, usize, &'static [&'static str])],
-    /// The solver mode.
+    /// The solver mode and its settings.
     pub mode: Mode,
-    /// Where a nonlinear model's solve starts from the previous moves.
-    pub warm_start: WarmStart,
 }
 
 impl Description {

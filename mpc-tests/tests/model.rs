@@ -1,7 +1,7 @@
 //! The model stage: a specification's equations, checked against a hand-written model on
 //! random points, and its mistakes, each reported with a message of our own.
 
-use mpc_codegen::model::{Bound, Discretization, Limit, Mode, Model, Quantity};
+use mpc_codegen::model::{Bound, Discretization, Hessian, Limit, Mode, Model, Quantity, WarmStart};
 use mpc_codegen::parse::Spec;
 use proptest::prelude::*;
 
@@ -66,13 +66,20 @@ fn tracker_model_is_resolved() {
             substeps: 5
         }
     );
-    assert_eq!(m.mode, Mode::Rti);
+    assert_eq!(
+        m.mode,
+        Mode::Rti {
+            warm_start: WarmStart::Shift
+        }
+    );
     let sqp = model(&tracker().replace("solver rti", "solver sqp(max_iter = 10, tol = 1e-6)"));
     assert_eq!(
         sqp.unwrap().mode,
         Mode::Sqp {
             max_iter: 10,
-            tol: 1e-6
+            tol: 1e-6,
+            hessian: Hessian::GaussNewton,
+            warm_start: WarmStart::Shift
         }
     );
     let track = m.cost.track.as_ref().unwrap();

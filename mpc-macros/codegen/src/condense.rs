@@ -163,7 +163,7 @@ impl Layout {
             soft,
             rate,
             input_bounds,
-            exact_hessian: model.exact_hessian,
+            exact_hessian: model.mode.exact_hessian(),
         }
     }
 

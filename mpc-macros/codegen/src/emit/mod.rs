@@ -11,7 +11,7 @@ use proc_macro2::TokenStream;
 use quote::{format_ident, quote};
 
 use crate::condense::{Jacobians, Layout, classify};
-use crate::model::{Discretization, Limit, Lowered, Mode, Model, Quantity, WarmStart};
+use crate::model::{Discretization, Hessian, Limit, Lowered, Mode, Model, Quantity, WarmStart};
 use code::{index, straight_line};
 
 pub use code::StraightLine;
@@ -23,15 +23,6 @@ pub fn controller(model: &Model) -> syn::Result<TokenStream> {
     let mut lowered = model.lower();
     let layout = Layout::new(model);
     let jacobians = Jacobians::new(&mut lowered, &layout);
-    if model.mode == Mode::Qp
-        && let Some(p) = model.penalties.first()
-    {
-        return Err(syn::Error::new(
-            p.span,
-            "a penalty makes the problem nonlinear: use `solver sqp(max_iter = .., tol = ..);` \
-             or `solver rti;`",
-        ));
-    }
     let functions = ModelFunctions::new(model, &lowered, &jacobians);
     let linear = functions.jacobian.1.is_empty() && functions.observe_jacobian.1.is_empty();
     if model.mode == Mode::Qp && !linear {
@@ -490,13 +481,7 @@ fn description(model: &Model, layout: &Layout) -> TokenStream {
         };
         quote!(#rt::Bound { quantity: #q, lower: #lo, upper: #hi, soft: #soft })
     });
-    let mode = match model.mode {
-        Mode::Qp => quote!(#rt::Mode::Qp),
-        Mode::Ltv => quote!(#rt::Mode::Ltv),
-        Mode::Rti => quote!(#rt::Mode::Rti),
-        Mode::Sqp { max_iter, tol } => quote!(#rt::Mode::Sqp { max_iter: #max_iter, tol: #tol }),
-    };
-    let warm_start = warm_start(model);
+    let mode = mode(&model.mode);
     let (states, inputs) = (strings(&model.states), strings(&model.inputs));
     let (params, outputs) = (strings(&scalars), strings(&outputs));
     let (track, terminal) = (weighted(&model.cost.track), weighted(&model.cost.terminal));
@@ -528,14 +513,36 @@ fn description(model: &Model, layout: &Layout) -> TokenStream {
             penalties: &[ #( #penalties ),* ],
             arrays: &[ #( #arrays ),* ],
             mode: #mode,
-            warm_start: #warm_start,
         }
     }
 }
 
-/// The runtime's [`WarmStart`] of `model`, as a path.
-pub(crate) fn warm_start(model: &Model) -> TokenStream {
-    match model.warm_start {
+/// The runtime's [`Mode`] with its settings, as a constant expression.
+fn mode(mode: &Mode) -> TokenStream {
+    let rt = quote!(::mpc_runtime::mpc);
+    let warm_start = warm_start(mode.warm_start());
+    match *mode {
+        Mode::Qp => quote!(#rt::Mode::Qp),
+        Mode::Ltv { .. } => quote!(#rt::Mode::Ltv { warm_start: #warm_start }),
+        Mode::Rti { .. } => quote!(#rt::Mode::Rti { warm_start: #warm_start }),
+        Mode::Sqp {
+            max_iter,
+            tol,
+            hessian,
+            ..
+        } => {
+            let hessian = match hessian {
+                Hessian::GaussNewton => quote!(#rt::Hessian::GaussNewton),
+                Hessian::Exact => quote!(#rt::Hessian::Exact),
+            };
+            quote!(#rt::Mode::Sqp { max_iter: #max_iter, tol: #tol, hessian: #hessian, warm_start: #warm_start })
+        }
+    }
+}
+
+/// The runtime's [`WarmStart`], as a path.
+pub(crate) fn warm_start(warm_start: WarmStart) -> TokenStream {
+    match warm_start {
         WarmStart::Shift => quote!(::mpc_runtime::mpc::WarmStart::Shift),
         WarmStart::Previous => quote!(::mpc_runtime::mpc::WarmStart::Previous),
     }

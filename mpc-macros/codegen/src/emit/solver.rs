@@ -1574,9 +1574,9 @@ fn controller_methods(model: &Model, layout: &Layout, x: &Names, unroll: bool) -
         (&x.state, &x.input, &x.params, &x.reference, &x.step);
     let (nu, nc, nuc, n, m) = (x.nu, x.nc, x.nuc, x.n, x.m);
     let args = x.arguments();
-    let warm_start = super::warm_start(model);
+    let warm_start = super::warm_start(model.mode.warm_start());
     let solve_call = match model.mode {
-        Mode::Sqp { max_iter, tol } => quote! {
+        Mode::Sqp { max_iter, tol, .. } => quote! {
             self.solver.solve_sqp(
                 &::mpc_runtime::__private::SqpSettings { max_iter: #max_iter, tol: #tol, warm_start: #warm_start },
                 state, reference, params,
@@ -1659,7 +1659,7 @@ struct Docs {
 
 impl Docs {
     fn new(model: &Model, layout: &Layout, unroll: bool) -> Docs {
-        let (nominal, taken) = match model.warm_start {
+        let (nominal, taken) = match model.mode.warm_start() {
             WarmStart::Shift => (
                 "the previous moves shifted by one stage",
                 "shifted by one stage",
@@ -1688,7 +1688,7 @@ impl Docs {
         };
         let how = match model.mode {
             Mode::Qp => "solves the QP of the linear model exactly".to_string(),
-            Mode::Ltv | Mode::Rti => format!(
+            Mode::Ltv { .. } | Mode::Rti { .. } => format!(
                 "linearises the model along the trajectory simulated under {nominal}, condenses and solves one QP, and takes its answer (one real-time iteration)"
             ),
             Mode::Sqp { max_iter, .. } => format!(

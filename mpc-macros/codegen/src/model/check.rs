@@ -1,0 +1,244 @@
+//! The validation rules, one named function each (as serde_derive's `check.rs`): what a
+//! specification must satisfy beyond its grammar, each mistake an error at its token saying
+//! how to fix it. The section readers call the rules on what they read; [`model`] runs the
+//! rules that relate sections once the model is built.
+
+use proc_macro2::Span;
+use syn::Ident;
+
+use super::{Errors, Expr, Mode, Model, Quantity, Symbol};
+
+/// Functions expressions may call, with their number of arguments.
+pub const FUNCTIONS: [(&str, usize); 11] = [
+    ("sqrt", 1),
+    ("exp", 1),
+    ("ln", 1),
+    ("sin", 1),
+    ("cos", 1),
+    ("tan", 1),
+    ("tanh", 1),
+    ("abs", 1),
+    ("atan2", 2),
+    ("min", 2),
+    ("max", 2),
+];
+
+/// A call names a known function with its number of arguments (also for run-time
+/// formulas, which report the message as it is).
+pub(crate) fn check_call(f: &Ident, arguments: usize) -> Result<(), String> {
+    match FUNCTIONS.iter().find(|(name, _)| f == name) {
+        None => {
+            let list: Vec<&str> = FUNCTIONS.iter().map(|(n, _)| *n).collect();
+            Err(format!(
+                "unsupported function `{f}`: use one of {}",
+                list.join(", ")
+            ))
+        }
+        Some((_, arity)) if *arity != arguments => Err(format!(
+            "`{f}` takes {arity} argument{}, not {arguments}",
+            if *arity == 1 { "" } else { "s" }
+        )),
+        Some(_) => Ok(()),
+    }
+}
+
+/// A section other than `let` and `constraints` appears once; `seen` collects the
+/// keywords so far. Whether the section is taken.
+pub(super) fn section_once(keyword: &Ident, seen: &mut Vec<Ident>, errors: &mut Errors) -> bool {
+    let repeatable = keyword == "let" || keyword == "constraints";
+    if repeatable {
+        return true;
+    }
+    if seen.contains(keyword) {
+        errors.push(
+            keyword.span(),
+            format!("`{keyword}` appears twice: merge it into the first one"),
+        );
+        return false;
+    }
+    seen.push(keyword.clone());
+    true
+}
+
+/// The sections a controller cannot do without are there; `present` says which of them
+/// (states, inputs, dynamics, horizon, cost, solver) are.
+pub(super) fn required_sections(present: [bool; 6], name: Span, errors: &mut Errors) {
+    const REQUIRED: [(&str, &str); 6] = [
+        ("states", "states { x, v }"),
+        ("inputs", "inputs { f }"),
+        ("dynamics", "dynamics continuous { x = v, v = f }"),
+        ("horizon", "horizon { prediction = 20, control = 2 }"),
+        ("cost", "cost { track [x] weight 1.0; }"),
+        ("solver", "solver qp;"),
+    ];
+    for (present, (what, example)) in present.into_iter().zip(REQUIRED) {
+        if !present {
+            errors.push(
+                name,
+                format!("missing section `{what}`: add e.g. `{example}`"),
+            );
+        }
+    }
+}
+
+/// Every state, input, parameter, `let` and output has its own name.
+pub(super) fn names_unique<'a>(names: impl Iterator<Item = &'a Ident>, errors: &mut Errors) {
+    let mut declared: Vec<&Ident> = Vec::new();
+    for name in names {
+        if declared.contains(&name) {
+            errors.push(name.span(), format!("`{name}` is declared twice: give each state, input, parameter, `let` and output its own name"));
+        } else {
+            declared.push(name);
+        }
+    }
+}
+
+/// Every name in an equation stands for a state, input, parameter or earlier `let`, every
+/// call is a known function, and a field is read only from a penalty's array entry
+/// (`entry`: the entry's name and its array's fields).
+pub(super) fn expression_resolves(
+    model: &Model,
+    e: &Expr,
+    entry: Option<(&Ident, &[Ident])>,
+    errors: &mut Errors,
+) {
+    let recurse = |e: &Expr, errors: &mut Errors| expression_resolves(model, e, entry, errors);
+    match e {
+        Expr::Number(..) => {}
+        Expr::Field(o, field) => match entry {
+            Some((name, fields)) if name == o => {
+                if !fields.contains(field) {
+                    let list: Vec<String> = fields.iter().map(|f| format!("`{f}`")).collect();
+                    errors.push(field.span(), format!("`{o}` has no field `{field}`: its fields are {}", list.join(", ")));
+                }
+            }
+            _ => errors.push(o.span(), format!("`{o}.{field}`: a field is read only from the entry of `penalty for {o} in array:`")),
+        },
+        Expr::Name(n) => match model.resolve(n) {
+            Some(Symbol::Output(_)) => errors.push(n.span(), format!("`{n}` is an output: outputs can be tracked and bounded, not used in equations")),
+            Some(_) => {}
+            None if model.is_array(n) => errors.push(n.span(), format!("`{n}` is a run-time array: arrays enter penalties, not equations")),
+            None => errors.push(n.span(), format!("unknown name `{n}`: declare it as a state, input, parameter, run-time parameter or `let` (before its use)")),
+        },
+        Expr::Neg(a, _) | Expr::Pow(a, _, _) => recurse(a, errors),
+        Expr::Binary(_, a, b, _) => {
+            recurse(a, errors);
+            recurse(b, errors);
+        }
+        Expr::Call(f, args) => {
+            if let Err(message) = check_call(f, args.len()) {
+                errors.push(f.span(), message);
+            }
+            for a in args {
+                recurse(a, errors);
+            }
+        }
+    }
+}
+
+/// An output is a function of the states and run-time parameters, not of the inputs.
+pub(super) fn output_without_inputs(model: &Model, name: &Ident, e: &Expr, errors: &mut Errors) {
+    if let Some(input) = model.input_in(e) {
+        errors.push(input.span(), format!("output `{name}` uses the input `{input}`: outputs are functions of the states and run-time parameters"));
+    }
+}
+
+/// A penalty is a function of the states, not of the inputs.
+pub(super) fn penalty_without_inputs(model: &Model, e: &Expr, errors: &mut Errors) {
+    if let Some(input) = model.input_in(e) {
+        errors.push(input.span(), format!("a penalty is a function of the states: `{input}` is an input (weight inputs with `input weight`)"));
+    }
+}
+
+/// The dynamics give exactly one equation per state: `rhs` holds what was found per state.
+pub(super) fn one_equation_per_state(model: &Model, rhs: &[Option<Expr>], errors: &mut Errors) {
+    for (s, r) in model.states.iter().zip(rhs) {
+        if r.is_none() {
+            errors.push(
+                s.span(),
+                format!("state `{s}` has no equation in `dynamics`: add `{s} = ...`"),
+            );
+        }
+    }
+}
+
+/// The control horizon is no longer than the prediction horizon.
+pub(super) fn control_within_prediction((np, nc): (usize, usize), span: Span, errors: &mut Errors) {
+    if nc > np {
+        errors.push(
+            span,
+            format!("the control horizon ({nc}) is longer than the prediction horizon ({np})"),
+        );
+    }
+}
+
+/// Weights are as many as what they weigh, finite and non-negative: `values` with the span
+/// of each.
+pub(super) fn weights(
+    values: &[(f64, Span)],
+    span: Span,
+    expected: usize,
+    (one, many): (&str, &str),
+    errors: &mut Errors,
+) {
+    if values.len() != expected {
+        let count = |n: usize, (one, many): (&str, &str)| {
+            format!("{n} {}", if n == 1 { one } else { many })
+        };
+        let message = format!(
+            "{} for {}: give one weight each",
+            count(values.len(), ("weight", "weights")),
+            count(expected, (one, many))
+        );
+        errors.push(span, message);
+    }
+    for (v, s) in values {
+        if !(*v >= 0.0 && v.is_finite()) {
+            errors.push(*s, "weights must be finite and non-negative");
+        }
+    }
+}
+
+/// A bound's constant limits are in order.
+pub(super) fn limits_ordered(
+    lower: Option<f64>,
+    upper: Option<f64>,
+    span: Span,
+    errors: &mut Errors,
+) {
+    if let (Some(lo), Some(hi)) = (lower, upper)
+        && lo > hi
+    {
+        errors.push(span, format!("lower bound {lo} is above upper bound {hi}"));
+    }
+}
+
+/// Bounds on states and outputs are soft, so the QP stays feasible; bounds on inputs and
+/// increments are hard.
+pub(super) fn softness(quantity: Quantity, soft: bool, span: Span, errors: &mut Errors) {
+    let predicted = matches!(quantity, Quantity::State(_) | Quantity::Output(_));
+    if predicted && !soft {
+        errors.push(span, "bounds on states and outputs must be soft, so the QP stays feasible: add `soft(weight)`");
+    }
+    if !predicted && soft {
+        errors.push(span, "input bounds are hard: remove `soft(...)`");
+    }
+}
+
+/// The rules that relate sections, on the built model.
+pub(super) fn model(model: &Model, errors: &mut Errors) {
+    qp_without_penalties(model, errors);
+}
+
+/// Mode `qp` solves a quadratic program exactly: a penalty would make it nonlinear.
+fn qp_without_penalties(model: &Model, errors: &mut Errors) {
+    if model.mode == Mode::Qp
+        && let Some(p) = model.penalties.first()
+    {
+        errors.push(
+            p.span,
+            "a penalty makes the problem nonlinear: use `solver sqp(max_iter = .., tol = ..);` \
+             or `solver rti;`",
+        );
+    }
+}

@@ -1,0 +1,382 @@
+//! The section readers: each turns one section of the specification into its part of the
+//! [`Model`], calling the [`check`] rules on what it reads.
+
+use proc_macro2::Span;
+use syn::Ident;
+
+use super::{
+    Discretization, Errors, Model, Penalty, Quantity, Runtime, Symbol, Tracking, check,
+    horizon_count,
+};
+use crate::parse::{self, CostTerm, Equation, Expr, Operand, Setting, Weights};
+use mpc_runtime::mpc::{Bound, Limit};
+
+impl Model {
+    /// A run-time parameter: a scalar, or an array with a positive capacity.
+    pub(super) fn read_runtime(&self, r: parse::RuntimeParam, errors: &mut Errors) -> Runtime {
+        let Some((capacity, fields)) = r.array else {
+            return Runtime::Scalar(r.name);
+        };
+        let capacity = match capacity.base10_parse::<usize>() {
+            Ok(n) if n > 0 => n,
+            _ => {
+                errors.push(
+                    capacity.span(),
+                    "an array's capacity must be a positive integer",
+                );
+                1
+            }
+        };
+        Runtime::Array {
+            name: r.name,
+            capacity,
+            fields,
+        }
+    }
+
+    pub(super) fn set_dynamics(
+        &mut self,
+        keyword: Ident,
+        kind: Ident,
+        equations: Vec<Equation>,
+        discretize: Option<(Ident, Ident, Vec<Setting>)>,
+        errors: &mut Errors,
+    ) {
+        let mut rhs: Vec<Option<Expr>> = vec![None; self.states.len()];
+        for eq in equations {
+            check::expression_resolves(self, &eq.expr, None, errors);
+            match self.states.iter().position(|s| *s == eq.name) {
+                None => errors.push(
+                    eq.name.span(),
+                    format!(
+                        "`{}` is not a state: dynamics give one equation per state",
+                        eq.name
+                    ),
+                ),
+                Some(k) if rhs[k].is_some() => errors.push(
+                    eq.name.span(),
+                    format!("state `{}` has two equations", eq.name),
+                ),
+                Some(k) => rhs[k] = Some(eq.expr),
+            }
+        }
+        check::one_equation_per_state(self, &rhs, errors);
+        self.dynamics = rhs
+            .into_iter()
+            .map(|r| r.unwrap_or(Expr::Number(0.0, Span::call_site())))
+            .collect();
+        match kind.to_string().as_str() {
+            "discrete" => {
+                if let Some((k, _, _)) = discretize {
+                    errors.push(k.span(), "discrete dynamics need no `discretize`: remove it, or write `dynamics continuous`");
+                }
+                self.discretization = Discretization::Discrete;
+            }
+            "continuous" => {
+                let Some((_, method, options)) = discretize else {
+                    errors.push(keyword.span(), "continuous dynamics need a discretisation: add e.g. `discretize rk4(dt = 0.05, substeps = 5);`");
+                    return;
+                };
+                let mut dt = None;
+                let mut dt_written = false;
+                let mut substeps = 1;
+                for o in options {
+                    match o.name.to_string().as_str() {
+                        "dt" if o.value.value > 0.0 && o.value.value.is_finite() => {
+                            dt = Some(o.value.value)
+                        }
+                        "dt" => {
+                            dt_written = true;
+                            errors.push(o.value.span, "the step `dt` must be positive");
+                        }
+                        "substeps" if o.value.value >= 1.0 && o.value.value.fract() == 0.0 => {
+                            substeps = o.value.value as usize
+                        }
+                        "substeps" => {
+                            errors.push(o.value.span, "`substeps` must be a positive integer")
+                        }
+                        other => errors.push(
+                            o.name.span(),
+                            format!(
+                                "unknown option `{other}`: `discretize` takes `dt` and `substeps`"
+                            ),
+                        ),
+                    }
+                }
+                let Some(dt) = dt else {
+                    if !dt_written {
+                        errors.push(method.span(), "missing the step: add `dt = ...`");
+                    }
+                    return;
+                };
+                self.discretization = match method.to_string().as_str() {
+                    "euler" => Discretization::Euler { dt, substeps },
+                    "rk4" => Discretization::Rk4 { dt, substeps },
+                    other => {
+                        errors.push(
+                            method.span(),
+                            format!("unknown method `{other}`: use `euler` or `rk4`"),
+                        );
+                        Discretization::Discrete
+                    }
+                };
+            }
+            other => errors.push(
+                kind.span(),
+                format!("unknown dynamics `{other}`: use `continuous` or `discrete`"),
+            ),
+        }
+    }
+
+    pub(super) fn set_horizon(&mut self, options: Vec<Setting>, errors: &mut Errors) {
+        let mut prediction = None;
+        let mut control = None;
+        let mut invalid = false;
+        for o in &options {
+            let count = horizon_count(o.value.value);
+            match (o.name.to_string().as_str(), count) {
+                ("prediction", Some(n)) => prediction = Some((n, o.value.span)),
+                ("control", Some(n)) => control = Some((n, o.value.span)),
+                ("prediction" | "control", None) => {
+                    invalid = true;
+                    errors.push(
+                        o.value.span,
+                        format!("`{}` must be a positive integer", o.name),
+                    );
+                }
+                (other, _) => errors.push(
+                    o.name.span(),
+                    format!("unknown option `{other}`: `horizon` takes `prediction` and `control`"),
+                ),
+            }
+        }
+        let Some((np, _)) = prediction else {
+            if !invalid {
+                let span = options.first().map_or(self.name.span(), |o| o.name.span());
+                errors.push(span, "missing `prediction = ...` in `horizon`");
+            }
+            return;
+        };
+        let (nc, nc_span) = control.unwrap_or((np, self.name.span()));
+        check::control_within_prediction((np, nc), nc_span, errors);
+        self.prediction = np;
+        self.control = nc.min(np);
+    }
+
+    fn weights(
+        &self,
+        w: &Weights,
+        expected: usize,
+        what: (&str, &str),
+        errors: &mut Errors,
+    ) -> Vec<f64> {
+        let (values, span) = match w {
+            Weights::Uniform(n) => (vec![n.value; expected], n.span),
+            Weights::Diagonal(v, span) => (v.iter().map(|n| n.value).collect(), *span),
+        };
+        let spans: Vec<(f64, Span)> = match w {
+            Weights::Uniform(n) => values.iter().map(|v| (*v, n.span)).collect(),
+            Weights::Diagonal(list, _) => list.iter().map(|n| (n.value, n.span)).collect(),
+        };
+        check::weights(&spans, span, expected, what, errors);
+        values
+    }
+
+    pub(super) fn set_cost(&mut self, terms: Vec<CostTerm>, errors: &mut Errors) {
+        for t in terms {
+            let kind = t.kind.to_string();
+            match kind.as_str() {
+                "track" | "terminal" => {
+                    let Some(targets) = &t.targets else {
+                        errors.push(t.kind.span(), format!("say what `{kind}` applies to: `{kind} [x, y] weight ...`"));
+                        continue;
+                    };
+                    let mut q = Vec::new();
+                    for n in targets {
+                        match self.tracked(n) {
+                            Some(x) => q.push(x),
+                            None => errors.push(n.span(), format!("`{n}` is not a state or an output: only those can be tracked")),
+                        }
+                    }
+                    let weights = self.weights(&t.weights, targets.len(), ("tracked quantity", "tracked quantities"), errors);
+                    let tracking = Some(Tracking { targets: q, weights });
+                    if kind == "track" {
+                        self.cost.track = tracking;
+                    } else {
+                        self.cost.terminal = tracking;
+                    }
+                }
+                "input" | "input_rate" => {
+                    if let Some(targets) = &t.targets {
+                        let span = targets.first().map_or(t.kind.span(), |n| n.span());
+                        errors.push(span, format!("`{kind}` applies to every input in order: drop the list"));
+                    }
+                    let w = self.weights(&t.weights, self.inputs.len(), ("input", "inputs"), errors);
+                    if kind == "input" {
+                        self.cost.input = Some(w);
+                    } else {
+                        self.cost.input_rate = Some(w);
+                    }
+                }
+                other => errors.push(
+                    t.kind.span(),
+                    format!("unknown cost term `{other}`: use `track`, `terminal`, `input` or `input_rate`"),
+                ),
+            }
+        }
+    }
+
+    pub(super) fn add_penalty(&mut self, p: parse::Penalty, errors: &mut Errors) {
+        let over = match &p.over {
+            None => None,
+            Some((entry, array)) => match self.arrays().position(|(n, _, _)| n == array) {
+                Some(k) => Some((k, entry.clone(), self.array_fields(k).to_vec())),
+                None => {
+                    errors.push(array.span(), format!("`{array}` is not a run-time array: declare it in `runtime {{ {array}[N] {{ x, y }} }}`"));
+                    None
+                }
+            },
+        };
+        match (&over, &p.over) {
+            (Some((_, entry, fields)), _) => {
+                check::expression_resolves(self, &p.expr, Some((entry, fields)), errors)
+            }
+            (None, None) => check::expression_resolves(self, &p.expr, None, errors),
+            // The array is unknown (reported): its entry's fields cannot be checked.
+            (None, Some(_)) => {}
+        }
+        check::penalty_without_inputs(self, &p.expr, errors);
+        self.penalties.push(Penalty {
+            over: over.map(|(k, entry, _)| (k, entry)),
+            expr: p.expr,
+            span: p.keyword.span(),
+        });
+    }
+
+    fn limit(&self, op: &Operand, errors: &mut Errors) -> Option<Limit> {
+        match op {
+            Operand::Number(n) => Some(Limit::Constant(n.value)),
+            Operand::Name { name, negated } => match self.resolve(name) {
+                Some(Symbol::Constant(v)) => Some(Limit::Constant(if *negated { -v } else { v })),
+                Some(Symbol::Runtime(index)) => Some(Limit::Runtime {
+                    index,
+                    negated: *negated,
+                }),
+                _ => {
+                    errors.push(name.span(), format!("`{name}` cannot be a bound: use a number, a parameter or a run-time parameter"));
+                    None
+                }
+            },
+            Operand::Call(f, _) => {
+                errors.push(
+                    f.span(),
+                    "a bound must be a number, a parameter or a run-time parameter",
+                );
+                None
+            }
+        }
+    }
+
+    fn bounded(&self, op: &Operand, errors: &mut Errors) -> Vec<Quantity> {
+        match op {
+            Operand::Name {
+                name,
+                negated: false,
+            } => {
+                match self.resolve(name) {
+                    Some(Symbol::Input(k)) => vec![Quantity::Input(k)],
+                    Some(Symbol::State(k)) => vec![Quantity::State(k)],
+                    Some(Symbol::Output(k)) => vec![Quantity::Output(k)],
+                    _ => {
+                        errors.push(name.span(), format!("`{name}` cannot be bounded: bounds apply to inputs, states and outputs"));
+                        Vec::new()
+                    }
+                }
+            }
+            Operand::Call(f, names) if f == "rate" => names
+                .iter()
+                .filter_map(|n| match self.resolve(n) {
+                    Some(Symbol::Input(k)) => Some(Quantity::InputRate(k)),
+                    _ => {
+                        errors.push(n.span(), format!("`rate({n})`: rates apply to inputs"));
+                        None
+                    }
+                })
+                .collect(),
+            Operand::Call(f, _) => {
+                errors.push(f.span(), format!("unknown `{f}(...)` in a constraint: use `rate(inputs)` for input increments"));
+                Vec::new()
+            }
+            Operand::Name {
+                name,
+                negated: true,
+            } => {
+                errors.push(name.span(), "write the bounded quantity without a minus");
+                Vec::new()
+            }
+            Operand::Number(n) => {
+                errors.push(
+                    n.span,
+                    "expected the bounded quantities here, e.g. `-1.0 <= u <= 1.0`",
+                );
+                Vec::new()
+            }
+        }
+    }
+
+    pub(super) fn add_constraint(&mut self, c: parse::Constraint, errors: &mut Errors) {
+        let single = |group: &[Operand], errors: &mut Errors| -> Option<Operand> {
+            if group.len() != 1 {
+                errors.push(c.span, "a bound is one number or parameter; list the bounded quantities between the `<=`");
+            }
+            group.first().cloned()
+        };
+        // Which group holds the quantities: the one that is not a lone number or parameter.
+        let is_limit = |group: &[Operand]| {
+            group.len() == 1
+                && match &group[0] {
+                    Operand::Number(_) => true,
+                    Operand::Name { name, .. } => matches!(
+                        self.resolve(name),
+                        Some(Symbol::Constant(_) | Symbol::Runtime(_))
+                    ),
+                    Operand::Call(..) => false,
+                }
+        };
+        let (lower, quantities, upper) = match c.chain.as_slice() {
+            [lo, q, hi] => (single(lo, errors), q.clone(), single(hi, errors)),
+            [a, b] if is_limit(a) => (single(a, errors), b.clone(), None),
+            [a, b] => (None, a.clone(), single(b, errors)),
+            _ => {
+                errors.push(c.span, "write a bound as `lo <= quantities <= hi`, `quantities <= hi` or `lo <= quantities`");
+                return;
+            }
+        };
+        let lower = lower.and_then(|l| self.limit(&l, errors));
+        let upper = upper.and_then(|u| self.limit(&u, errors));
+        let constant = |l: Option<Limit>| match l {
+            Some(Limit::Constant(v)) => Some(v),
+            _ => None,
+        };
+        check::limits_ordered(constant(lower), constant(upper), c.span, errors);
+        let soft = match &c.soft {
+            Some((_, w)) if w.value > 0.0 && w.value.is_finite() => Some(w.value),
+            Some((_, w)) => {
+                errors.push(w.span, "a soft bound's weight must be positive");
+                None
+            }
+            None => None,
+        };
+        for op in &quantities {
+            for quantity in self.bounded(op, errors) {
+                check::softness(quantity, soft.is_some(), c.span, errors);
+                self.bounds.push(Bound {
+                    quantity,
+                    lower: lower.unwrap_or(Limit::None),
+                    upper: upper.unwrap_or(Limit::None),
+                    soft,
+                });
+            }
+        }
+    }
+}
