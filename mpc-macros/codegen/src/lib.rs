@@ -1,11 +1,12 @@
 //! The code generator behind `mpc!`.
 //!
-//! The pipeline, one module per stage: [`parse`] (tokens to a spanned syntax tree; the
-//! grammar is in its docs) -> [`model`] (validated problem, lowered to a graph) ->
-//! [`symbolic`] (expression graph, derivatives, simplification, common subexpressions) ->
-//! [`condense`] (the stacked prediction and the condensed QP, as graph nodes) -> [`emit`]
-//! (Rust code: records, model functions, the problem description, the controller).
-//! [`formula`] reads run-time formulas in the same language.
+//! The pipeline runs one way, one module per stage: [`parse`] (tokens to a spanned syntax
+//! tree; the grammar is in its docs) -> [`model`] (the validated problem, each rule a named
+//! check; lowered to a graph) -> [`condense`] (a data product: the QP's layout, the model
+//! functions and the condensing programs as graph nodes, the constant factor, the operation
+//! counts) -> [`emit`] (prints that product as Rust). [`symbolic`] is the expression graph
+//! the middle stages build on (derivatives, simplification, common subexpressions, the
+//! schedule of a computation); [`formula`] reads run-time formulas in the same language.
 #![deny(clippy::too_many_lines)]
 
 pub mod condense;
@@ -43,7 +44,8 @@ pub fn expand_or_stubs(input: TokenStream) -> TokenStream {
 pub fn expand_spec(spec: parse::Spec) -> syn::Result<TokenStream> {
     let krate = spec.krate.clone();
     let model = model::Model::new(spec)?;
-    Ok(reroot(emit::controller(&model)?, krate.as_ref()))
+    let condensed = condense::Condensed::new(&model)?;
+    Ok(reroot(emit::controller(&model, &condensed), krate.as_ref()))
 }
 
 /// `tokens` with the runtime's path, written `::mpc_runtime` throughout the emitter, replaced

@@ -5,7 +5,7 @@
 use proc_macro2::{Literal, TokenStream};
 use quote::{format_ident, quote};
 
-use crate::symbolic::{Binary, Graph, Id, Node, Unary, children};
+use crate::symbolic::{Binary, Graph, Id, Node, Schedule, Unary};
 
 /// Code computing some nodes of a graph.
 pub struct StraightLine {
@@ -39,53 +39,18 @@ pub fn straight_line(
     prefix: &str,
     input: &dyn Fn(u32) -> TokenStream,
 ) -> StraightLine {
-    let last = outputs.iter().map(|id| id.index() + 1).max().unwrap_or(0);
-    let mut needed = vec![false; last];
-    for id in outputs {
-        needed[id.index()] = true;
-    }
-    for i in (0..last).rev() {
-        if needed[i] {
-            for child in children(g.node(g.id(i))) {
-                needed[child.index()] = true;
-            }
-        }
-    }
-    // Uses of each needed node (a square uses its operand twice); a requested node is kept.
-    let mut uses = vec![0usize; last];
-    for (i, need) in needed.iter().enumerate() {
-        if !need {
-            continue;
-        }
-        let node = g.node(g.id(i));
-        let weight = if matches!(node, Node::Powi(_, 2)) {
-            2
-        } else {
-            1
-        };
-        for child in children(node) {
-            uses[child.index()] += weight;
-        }
-    }
-    for id in outputs {
-        uses[id.index()] += 2;
-    }
-    // Denominators of more than one needed division: their reciprocal is taken once and
-    // the divisions become products (a division costs several multiplications).
-    let mut divisions = vec![0usize; last];
-    for (i, need) in needed.iter().enumerate() {
-        if let (true, Node::Binary(Binary::Div, _, b)) = (*need, g.node(g.id(i)))
-            && g.as_constant(b).is_none()
-        {
-            divisions[b.index()] += 1;
-        }
-    }
-    let reciprocal = |id: Id| divisions[id.index()] > 1;
+    let Schedule {
+        needed,
+        uses,
+        reciprocal,
+        operations,
+    } = Schedule::new(g, outputs);
+    let last = needed.len();
+    let reciprocal = |id: Id| reciprocal[id.index()];
     let r = |id: Id| format_ident!("{}{}_inv", prefix, id.index());
     let t = |id: Id| format_ident!("{}{}", prefix, id.index());
     let mut inlined: Vec<Option<(TokenStream, Class)>> = vec![None; last];
     let mut body = TokenStream::new();
-    let mut operations = 0;
     for (i, need) in needed.iter().enumerate() {
         let id = g.id(i);
         let node = g.node(id);
@@ -101,9 +66,6 @@ pub fn straight_line(
         };
         let recip = |b: Id| reciprocal(b).then(|| r(b));
         let (value, class) = node_code(g, node, &arg, &recip, input);
-        if !matches!(node, Node::Input(_)) {
-            operations += 1;
-        }
         if uses[i] == 1 && !reciprocal(id) {
             inlined[i] = Some((value, class));
             continue;
@@ -114,7 +76,6 @@ pub fn straight_line(
             let inv = r(id);
             let one = constant(ty, 1.0);
             body.extend(quote!(let #inv: #ty = #one / #name;));
-            operations += 1;
         }
     }
     let values = outputs

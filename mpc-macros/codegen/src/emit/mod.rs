@@ -1,8 +1,14 @@
-//! Rust code from the model: typed records, the dimensions, the model functions generic
-//! over [`Scalar`](mpc_runtime::Scalar), the problem description for the generic path, and
-//! the controller with its condensed-QP solver ([`solver`]).
+//! Rust code from the model and its condensed form ([`crate::condense::Condensed`]), which
+//! this stage prints and does not compute: typed records, the dimensions, the model
+//! functions generic over [`Scalar`](mpc_runtime::Scalar), the problem description for the
+//! generic path, the kernels and the controller's methods.
 
 mod code;
+mod condensing;
+mod controller;
+mod costs;
+mod functions;
+mod kernels;
 pub(crate) mod records;
 mod solver;
 mod stubs;
@@ -10,34 +16,20 @@ mod stubs;
 use proc_macro2::TokenStream;
 use quote::{format_ident, quote};
 
-use crate::condense::{Jacobians, Layout, classify};
-use crate::model::{Discretization, Hessian, Limit, Lowered, Mode, Model, Quantity, WarmStart};
-use code::{index, straight_line};
+use crate::condense::{Condensed, Layout};
+use crate::model::{Hessian, Limit, Mode, Model, Quantity, WarmStart};
 
 pub use code::StraightLine;
 pub use stubs::stubs;
 
-/// The code for one `mpc!` instance, or the mistakes only the generator can see (a `qp`
-/// model that is not linear, a Hessian that is not positive definite).
-pub fn controller(model: &Model) -> syn::Result<TokenStream> {
-    let mut lowered = model.lower();
-    let layout = Layout::new(model);
-    let jacobians = Jacobians::new(&mut lowered, &layout);
-    let functions = ModelFunctions::new(model, &lowered, &jacobians);
-    let linear = functions.jacobian.1.is_empty() && functions.observe_jacobian.1.is_empty();
-    if model.mode == Mode::Qp && !linear {
-        return Err(syn::Error::new(
-            model.mode_span,
-            "`qp` needs a linear model with constant coefficients, but the Jacobian of the \
-             dynamics or of an output depends on the state, input or a run-time parameter: \
-             use `solver ltv;`",
-        ));
-    }
-    let shapes = records::Shapes::new(model, &layout);
+/// The code for one `mpc!` instance: its condensed form printed.
+pub fn controller(model: &Model, c: &Condensed) -> TokenStream {
+    let (layout, functions) = (&c.layout, &c.functions);
+    let shapes = records::Shapes::new(model, layout);
     let records = records::records(&shapes);
     let dimensions = shapes.dimensions();
-    let model_fns = functions.emit(model);
-    let description = description(model, &layout);
+    let model_fns = functions::model_functions(model, functions);
+    let description = description(model, layout);
     let npen = functions.penalties.len();
     let name_text = model.name.to_string();
     let name = &model.name;
@@ -61,7 +53,7 @@ pub fn controller(model: &Model) -> syn::Result<TokenStream> {
             }
         }
     };
-    let solver = solver::solver(model, &layout, &functions)?;
+    let solver = solver::solver(model, c);
     let (solver_fields, solver_types, solver_impl) = (&solver.fields, &solver.types, &solver.items);
     let (record_types, record_impls) = (&records.types, &records.impls);
     let name = &model.name;
@@ -75,7 +67,7 @@ pub fn controller(model: &Model) -> syn::Result<TokenStream> {
          (its warm start) and the condensing arrays. Create it once; [`{name}::solve`] \
          allocates nothing."
     );
-    Ok(quote! {
+    quote! {
         #( #attrs )*
         #[doc = ""]
         #[doc = #doc]
@@ -132,311 +124,6 @@ pub fn controller(model: &Model) -> syn::Result<TokenStream> {
 
         #solver_impl
         };
-    })
-}
-
-/// The step's size (operations) up to which it is inlined where the solver calls it. Set
-/// from instruction counts (`scripts/instructions`): inlined, the unicycle's step (RK4, two
-/// sub-steps) saves 2%; the ASR tracker's (RK4, five sub-steps) costs 2.7%.
-const INLINE_STEP_OPERATIONS: usize = 150;
-
-/// The model functions and which of their Jacobian entries are not constants.
-pub struct ModelFunctions {
-    /// The declared right-hand side.
-    pub rhs: StraightLine,
-    /// The discrete step.
-    pub step: StraightLine,
-    /// The declared outputs.
-    pub outputs: StraightLine,
-    /// The step and its non-constant Jacobian entries; the entry map of `A` then `B`.
-    pub jacobian: (Vec<crate::condense::Entry>, Vec<crate::symbolic::Id>),
-    /// With the exact Hessian: the step's second derivatives
-    /// ([`Jacobians::dynamics_hess`]), their non-constant entries returned by `linearize`
-    /// after the Jacobian's.
-    pub curvature: (Vec<crate::condense::Entry>, Vec<crate::symbolic::Id>),
-    /// With the exact Hessian: the observed quantities' second derivatives
-    /// ([`Jacobians::observed_hess`]), returned by `observe` after their Jacobian.
-    pub observe_curvature: (Vec<crate::condense::Entry>, Vec<crate::symbolic::Id>),
-    /// The step and the non-constant Jacobian entries, as code.
-    pub linearize: StraightLine,
-    /// The observed quantities' entry map of `d y / d x`.
-    pub observe_jacobian: (Vec<crate::condense::Entry>, Vec<crate::symbolic::Id>),
-    /// The observed values and the non-constant entries of `d y / d x`, as code.
-    pub observe: StraightLine,
-    /// The observed values alone (for the objective).
-    pub observed: StraightLine,
-    /// Scalar run-time parameters.
-    pub params: usize,
-    /// Per penalty: its code (value, gradient, packed Hessian), arguments, the array it
-    /// sums over and its entry's field count.
-    pub penalties: Vec<PenaltyFunction>,
-}
-
-/// One penalty's emitted function and shape.
-pub struct PenaltyFunction {
-    /// Value, gradient and packed Hessian, as code.
-    pub code: StraightLine,
-    /// The value alone (for the objective).
-    pub value: StraightLine,
-    /// The value and the gradient (for the objective's gradient).
-    pub gradient: StraightLine,
-    /// The states it depends on.
-    pub args: Vec<usize>,
-    /// The run-time array it sums over (its index among the arrays and its field name).
-    pub array: Option<(usize, syn::Ident)>,
-    /// Fields of an entry.
-    pub fields: usize,
-}
-
-impl ModelFunctions {
-    fn new(model: &Model, lowered: &Lowered, jac: &Jacobians) -> ModelFunctions {
-        let g = &lowered.graph;
-        let (ns, nu, np) = (
-            model.states.len(),
-            model.inputs.len(),
-            lowered.runtime.len(),
-        );
-        let s = quote!(S);
-        // Graph inputs: the states, the inputs, the scalar parameters, then the penalties'
-        // entry fields (from `first_field` on for the penalty being emitted).
-        let arg_from = move |first_field: usize| {
-            move |k: u32| {
-                let k = k as usize;
-                if k < ns {
-                    let k = index(k);
-                    quote!(x[#k])
-                } else if k < ns + nu {
-                    let k = index(k - ns);
-                    quote!(u[#k])
-                } else if k < ns + nu + np {
-                    let k = index(k - ns - nu);
-                    quote!(p[#k])
-                } else {
-                    let k = index(k - first_field);
-                    quote!(e[#k])
-                }
-            }
-        };
-        let arg = arg_from(0);
-        let jacobian = classify(g, &jac.dynamics);
-        let observe_jacobian = classify(g, &jac.observed_dx);
-        let curvature = classify(g, &jac.dynamics_hess);
-        let observe_curvature = classify(g, &jac.observed_hess);
-        let lin_outputs: Vec<_> = lowered
-            .next
-            .iter()
-            .chain(&jacobian.1)
-            .chain(&curvature.1)
-            .copied()
-            .collect();
-        let obs_outputs: Vec<_> = jac
-            .observed
-            .iter()
-            .chain(&observe_jacobian.1)
-            .chain(&observe_curvature.1)
-            .copied()
-            .collect();
-        ModelFunctions {
-            rhs: straight_line(g, &lowered.rhs, &s, "t", &arg),
-            step: straight_line(g, &lowered.next, &s, "t", &arg),
-            outputs: straight_line(g, &lowered.outputs, &s, "t", &arg),
-            linearize: straight_line(g, &lin_outputs, &s, "t", &arg),
-            observe: straight_line(g, &obs_outputs, &s, "t", &arg),
-            observed: straight_line(g, &jac.observed, &s, "t", &arg),
-            penalties: jac
-                .penalties
-                .iter()
-                .zip(&model.penalties)
-                .map(|(d, p)| {
-                    // The input number of the entry's first field.
-                    let first = d.fields.first().map_or(0, |f| match g.node(*f) {
-                        crate::symbolic::Node::Input(k) => k as usize,
-                        _ => unreachable!("fields are graph inputs"),
-                    });
-                    let outputs: Vec<_> = std::iter::once(d.value)
-                        .chain(d.grad.iter().copied())
-                        .chain(d.hess.iter().copied())
-                        .collect();
-                    PenaltyFunction {
-                        code: straight_line(g, &outputs, &s, "t", &arg_from(first)),
-                        value: straight_line(g, &[d.value], &s, "t", &arg_from(first)),
-                        gradient: straight_line(
-                            g,
-                            &std::iter::once(d.value)
-                                .chain(d.grad.iter().copied())
-                                .collect::<Vec<_>>(),
-                            &s,
-                            "t",
-                            &arg_from(first),
-                        ),
-                        args: d.args.clone(),
-                        array: p.over.clone(),
-                        fields: d.fields.len(),
-                    }
-                })
-                .collect(),
-            jacobian,
-            observe_jacobian,
-            curvature,
-            observe_curvature,
-            params: lowered.runtime.len(),
-        }
-    }
-
-    /// The entries `linearize` returns beside the step: the Jacobian's, then the
-    /// curvature's.
-    pub fn linearize_entries(&self) -> usize {
-        self.jacobian.1.len() + self.curvature.1.len()
-    }
-
-    /// The entries `observe` returns beside the values: the Jacobian's, then the
-    /// curvature's.
-    pub fn observe_entries(&self) -> usize {
-        self.observe_jacobian.1.len() + self.observe_curvature.1.len()
-    }
-
-    fn emit(&self, model: &Model) -> TokenStream {
-        let (ns, nu, np) = (model.states.len(), model.inputs.len(), self.params);
-        let nout = model.outputs.len();
-        let array = |sl: &StraightLine, range: std::ops::Range<usize>| {
-            let v = &sl.values[range];
-            quote!([ #( #v ),* ])
-        };
-        let body = |sl: &StraightLine, len: usize| {
-            let b = &sl.body;
-            let a = array(sl, 0..len);
-            quote!({ #b #a })
-        };
-        let rhs = body(&self.rhs, ns);
-        let step = body(&self.step, ns);
-        let outputs = body(&self.outputs, nout);
-        let nj = self.linearize_entries();
-        let lin = {
-            let b = &self.linearize.body;
-            let (a, j) = (
-                array(&self.linearize, 0..ns),
-                array(&self.linearize, ns..ns + nj),
-            );
-            quote!({ #b (#a, #j) })
-        };
-        let noj = self.observe_entries();
-        let no = self.observe.values.len() - noj;
-        let obs = {
-            let b = &self.observe.body;
-            let (a, j) = (
-                array(&self.observe, 0..no),
-                array(&self.observe, no..no + noj),
-            );
-            quote!({ #b (#a, #j) })
-        };
-        let observed = {
-            let b = &self.observed.body;
-            let a = array(&self.observed, 0..no);
-            quote!({ #b #a })
-        };
-        let rhs_doc = match model.discretization {
-            Discretization::Discrete => "The declared dynamics: `x+ = f(x, u, p)`.",
-            _ => "The declared continuous dynamics: `x' = f(x, u, p)`.",
-        };
-        let lin_doc = format!(
-            "The step and its Jacobian's {} non-constant entries (of `d x+ / d x`, \
-             row-major, then `d x+ / d u`; the constant ones are folded into the condensing){}.",
-            self.jacobian.1.len(),
-            if self.curvature.1.is_empty() {
-                String::new()
-            } else {
-                format!(
-                    ", then the {} non-constant entries of its Hessians in `(x, u)` (for the exact \
-                     Hessian: state by state, packed lower triangles)",
-                    self.curvature.1.len()
-                )
-            }
-        );
-        let obs_doc = format!(
-            "The {no} observed quantities (tracked or bounded states and outputs) and the \
-             {} non-constant entries of their Jacobian in the states{}.",
-            self.observe_jacobian.1.len(),
-            if self.observe_curvature.1.is_empty() {
-                String::new()
-            } else {
-                format!(
-                    ", then the {} of their Hessians (for the exact Hessian)",
-                    self.observe_curvature.1.len()
-                )
-            }
-        );
-        // Inlined where the solver calls them; the step only while it is small, since the
-        // objective's stage loop calls it and a long one is better left a call.
-        let inline = quote!(#[inline]);
-        let inline_step = (self.step.operations <= INLINE_STEP_OPERATIONS).then(|| inline.clone());
-        let penalties = self.penalties.iter().enumerate().map(|(j, pf)| {
-            let fname = format_ident!("penalty{}", j);
-            let (na, nf) = (pf.args.len(), pf.fields);
-            let nh = na * (na + 1) / 2;
-            let b = &pf.code.body;
-            let v = &pf.code.values;
-            let (value, grad, hess) = (&v[0], &v[1..1 + na], &v[1 + na..]);
-            let args: Vec<String> = pf.args.iter().map(|i| model.states[*i].to_string()).collect();
-            let doc = format!(
-                "Penalty {j} at a state (and an entry of its array): its value, its gradient in \
-                 its arguments `({})` and their Hessian (packed lower triangle).",
-                args.join(", ")
-            );
-            let vname = format_ident!("penalty{}_value", j);
-            let (vb, vv) = (&pf.value.body, &pf.value.values[0]);
-            let vdoc = format!("Penalty {j}'s value alone (what the objective sums).");
-            let gname = format_ident!("penalty{}_gradient", j);
-            let (gb, gv0, gvr) = (&pf.gradient.body, &pf.gradient.values[0], &pf.gradient.values[1..]);
-            let gdoc = format!("Penalty {j}'s value and gradient (what the objective's gradient sums), without its Hessian.");
-            quote! {
-                #[doc = #doc]
-                #inline
-                pub fn #fname<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np], e: &[S; #nf]) -> (S, [S; #na], [S; #nh]) {
-                    #b
-                    (#value, [ #( #grad ),* ], [ #( #hess ),* ])
-                }
-
-                #[doc = #vdoc]
-                #inline
-                pub fn #vname<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np], e: &[S; #nf]) -> S {
-                    #vb
-                    #vv
-                }
-
-                #[doc = #gdoc]
-                #inline
-                pub fn #gname<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np], e: &[S; #nf]) -> (S, [S; #na]) {
-                    #gb
-                    (#gv0, [ #( #gvr ),* ])
-                }
-            }
-        });
-        quote! {
-            #( #penalties )*
-
-            #[doc = #rhs_doc]
-            pub fn dynamics<S: ::mpc_runtime::Scalar>(x: &[S; #ns], u: &[S; #nu], p: &[S; #np]) -> [S; #ns] #rhs
-
-            /// The discrete model over one sample: the declared dynamics, discretised.
-            #inline_step
-            pub fn step<S: ::mpc_runtime::Scalar>(x: &[S; #ns], u: &[S; #nu], p: &[S; #np]) -> [S; #ns] #step
-
-            /// The declared outputs.
-            #inline
-            pub fn outputs<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np]) -> [S; #nout] #outputs
-
-            #[doc = #lin_doc]
-            #inline
-            pub fn linearize<S: ::mpc_runtime::Scalar>(x: &[S; #ns], u: &[S; #nu], p: &[S; #np]) -> ([S; #ns], [S; #nj]) #lin
-
-            #[doc = #obs_doc]
-            #inline
-            pub fn observe<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np]) -> ([S; #no], [S; #noj]) #obs
-
-            /// The observed quantities alone (what the objective needs).
-            #inline
-            pub fn observed<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np]) -> [S; #no] #observed
-        }
     }
 }
 

@@ -10,8 +10,10 @@
 mod diff;
 mod discretize;
 mod eval;
+mod schedule;
 
 pub use discretize::{RightHandSide, euler, rk4};
+pub use schedule::Schedule;
 
 use std::collections::HashMap;
 

@@ -1,0 +1,179 @@
+//! The condensed QP's dimensions and index maps: which quantities are observed, the
+//! reference window's columns, the weighted terms, the soft sides and the bounds.
+
+use mpc_runtime::mpc::{Limit, Quantity};
+
+use crate::model::Model;
+
+/// One side of a soft bound: a slack per stage, and a row per slack.
+#[derive(Clone, Copy, Debug)]
+pub struct SoftSide {
+    /// Index into the observed quantities.
+    pub observed: usize,
+    /// The upper side (else the lower).
+    pub upper: bool,
+    /// The limit.
+    pub limit: Limit,
+    /// The slack's l1 weight.
+    pub weight: f64,
+}
+
+/// A weighted tracking term.
+#[derive(Clone, Copy, Debug)]
+pub struct Term {
+    /// Index into the observed quantities.
+    pub observed: usize,
+    /// Column of the reference window.
+    pub column: usize,
+    /// Weight.
+    pub weight: f64,
+}
+
+/// Dimensions and index maps of the condensed QP.
+#[derive(Clone, Debug)]
+pub struct Layout {
+    /// States.
+    pub ns: usize,
+    /// Inputs.
+    pub nu: usize,
+    /// Moves.
+    pub nc: usize,
+    /// Prediction horizon.
+    pub np: usize,
+    /// Move variables, `nu * nc`.
+    pub nuc: usize,
+    /// The states and outputs the cost and the soft bounds look at, in first-use order.
+    pub observed: Vec<Quantity>,
+    /// The reference window's columns (tracked and terminal quantities).
+    pub reference: Vec<Quantity>,
+    /// Stage tracking terms.
+    pub track: Vec<Term>,
+    /// Terminal terms.
+    pub terminal: Vec<Term>,
+    /// Input weights.
+    pub input_weight: Vec<f64>,
+    /// Increment weights.
+    pub rate_weight: Vec<f64>,
+    /// The soft sides, in slack order.
+    pub soft: Vec<SoftSide>,
+    /// Increment bounds: input, lower, upper.
+    pub rate: Vec<(usize, Limit, Limit)>,
+    /// Input bounds: input, lower, upper.
+    pub input_bounds: Vec<(usize, Limit, Limit)>,
+    /// The exact Hessian (`sqp(hessian = exact)`): the stages carry second-order
+    /// sensitivities and the model's curvature.
+    pub exact_hessian: bool,
+}
+
+impl Layout {
+    /// The layout of a validated model.
+    pub fn new(model: &Model) -> Layout {
+        let mut observed: Vec<Quantity> = Vec::new();
+        let mut observe = |q: Quantity| match observed.iter().position(|o| *o == q) {
+            Some(k) => k,
+            None => {
+                observed.push(q);
+                observed.len() - 1
+            }
+        };
+        let mut reference: Vec<Quantity> = Vec::new();
+        let mut terms = |tracking: &Option<crate::model::Tracking>,
+                         observe: &mut dyn FnMut(Quantity) -> usize| {
+            let mut out = Vec::new();
+            if let Some(t) = tracking {
+                for (q, w) in t.targets.iter().zip(&t.weights) {
+                    let column = match reference.iter().position(|r| r == q) {
+                        Some(c) => c,
+                        None => {
+                            reference.push(*q);
+                            reference.len() - 1
+                        }
+                    };
+                    out.push(Term {
+                        observed: observe(*q),
+                        column,
+                        weight: *w,
+                    });
+                }
+            }
+            out
+        };
+        let track = terms(&model.cost.track, &mut observe);
+        let terminal = terms(&model.cost.terminal, &mut observe);
+        let mut soft = Vec::new();
+        let mut rate = Vec::new();
+        let mut input_bounds = Vec::new();
+        for b in &model.bounds {
+            match b.quantity {
+                Quantity::State(_) | Quantity::Output(_) => {
+                    let o = observe(b.quantity);
+                    let weight = b.soft.unwrap_or(0.0);
+                    for (upper, limit) in [(false, b.lower), (true, b.upper)] {
+                        if limit != Limit::None {
+                            soft.push(SoftSide {
+                                observed: o,
+                                upper,
+                                limit,
+                                weight,
+                            });
+                        }
+                    }
+                }
+                Quantity::Input(i) => input_bounds.push((i, b.lower, b.upper)),
+                Quantity::InputRate(i) => rate.push((i, b.lower, b.upper)),
+            }
+        }
+        let nu = model.inputs.len();
+        Layout {
+            ns: model.states.len(),
+            nu,
+            nc: model.control,
+            np: model.prediction,
+            nuc: nu * model.control,
+            observed,
+            reference,
+            track,
+            terminal,
+            input_weight: model.cost.input.clone().unwrap_or_else(|| vec![0.0; nu]),
+            rate_weight: model
+                .cost
+                .input_rate
+                .clone()
+                .unwrap_or_else(|| vec![0.0; nu]),
+            soft,
+            rate,
+            input_bounds,
+            exact_hessian: model.mode.exact_hessian(),
+        }
+    }
+
+    /// Entries of a packed lower triangle over the moves.
+    pub fn move_pairs(&self) -> usize {
+        self.nuc * (self.nuc + 1) / 2
+    }
+
+    /// Slack variables (and soft rows): one per soft side and stage.
+    pub fn slacks(&self) -> usize {
+        self.soft.len() * self.np
+    }
+
+    /// Increment rows between consecutive moves.
+    pub fn rate_rows(&self) -> usize {
+        self.rate.len() * (self.nc - 1)
+    }
+
+    /// QP variables.
+    pub fn n(&self) -> usize {
+        self.nuc + self.slacks()
+    }
+
+    /// QP rows: the soft rows, then the increment rows.
+    pub fn m(&self) -> usize {
+        self.slacks() + self.rate_rows()
+    }
+
+    /// The move stage `k` (0-based, producing `x_{k+1}`) applies.
+    pub fn move_of(&self, k: usize) -> usize {
+        k.min(self.nc - 1)
+    }
+}

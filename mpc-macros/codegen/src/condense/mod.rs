@@ -1,0 +1,197 @@
+//! Condensing, done symbolically: the stacked prediction, the QP Hessian and gradient in the
+//! control moves, and the soft-bound rows, as nodes of an expression graph.
+//!
+//! Along the nominal trajectory `xbar` (simulated from the current state with the nominal
+//! moves `ubar`), the predicted state is `x_k = xbar_k + S_k (U - ubar)` with the
+//! sensitivities `S_0 = 0`, `S_{k+1} = A_k S_k + B_k E_{m(k)}` (`E_j` picks move `j`,
+//! `m(k) = min(k, Nc - 1)`), and an observed quantity is `y_k = ybar_k + C_k S_k (U - ubar)`.
+//! One function, [`Condenser::stage`], builds stage `k`'s share of the problem in a graph; it
+//! serves three uses:
+//!
+//! - a linear model with constant weights (mode `qp`): the Jacobians are constant nodes, so
+//!   the whole Hessian and the row coefficients fold to constants inside the macro;
+//! - unrolled code: the stages chained in one graph, whose structural zeros (a sensitivity
+//!   column not yet reached by its move, a zero Jacobian entry) vanish as it is built;
+//! - looped code: one stage whose running sums and sensitivities are placeholders, emitted
+//!   as the body of a loop over the stages, so long horizons stay cheap to compile.
+//!
+//! The QP's decision vector is `z = [u_0, .., u_{Nc-1}, slacks]`; its objective is the cost
+//! of [`mpc_runtime::mpc`] (so `H` carries the factor 2 of the squares). The graph sums the
+//! objective's gradient at `ubar`; the QP's linear term is that minus `H ubar`, taken once
+//! after the stages (not per stage and quantity).
+
+mod jacobians;
+mod layout;
+mod stage;
+
+pub use functions::{EntryMap, ModelFunctions, PenaltyFunction};
+pub use jacobians::{Entry, Jacobians, PenaltyDerivatives, classify};
+pub use layout::{Layout, SoftSide, Term};
+pub use program::{Condensing, Looped, Place, Program, Row, Source, Stage, Store};
+pub use stage::{Condenser, Running, SoftRow, StageInputs, lower_index};
+
+mod functions;
+mod program;
+
+use crate::model::{Mode, Model};
+
+/// The instance size up to which the condensing is unrolled unless `unroll` says otherwise;
+/// the size is `Np (ns^2 nuc + nuc^2 observed)`, the multiply-adds of the condensing.
+///
+/// Set from measurements on the two forms of two instances (`solve_loop` under callgrind,
+/// see `benches/examples/solve_loop.rs`, and `cargo run --release -p mpc-regenerate --
+/// --compile-times`): the unicycle (size 2,430) takes 32,800 instructions a step unrolled
+/// against 36,300 looped (10% fewer) and compiles in 0.8 s against 0.5 s; the ASR tracker
+/// (size 7,840) takes 2.33 million either way (its 88-variable QP dominates) and compiles in
+/// 6.0 s against 1.7 s. Unrolling pays where the condensing is a large part of a step, which
+/// is where the instance is small.
+pub const UNROLL_THRESHOLD: usize = 5_000;
+
+/// What the generator knows of a controller before it prints it: the layout of its QP, its
+/// model functions, its condensing programs, mode `qp`'s constant factor and the counts of
+/// operations. [`crate::emit`] prints this and decides nothing.
+pub struct Condensed {
+    /// The QP's dimensions and index maps.
+    pub layout: Layout,
+    /// The model functions.
+    pub functions: ModelFunctions,
+    /// The condensing.
+    pub condensing: Condensing,
+    /// Whether the condensing is unrolled over the stages (else a loop).
+    pub unroll: bool,
+    /// Mode `qp`: rows of `L^-1` for the constant Hessian `H = L L'` (moves, then slacks).
+    pub factor: Option<Vec<Vec<f64>>>,
+    /// The operations of one pass of each kind.
+    pub operations: OperationCounts,
+}
+
+/// The arithmetic of one pass of each kind, counted in the macro (a penalty over an array
+/// for one entry).
+pub struct OperationCounts {
+    /// Simulation, Jacobians, penalty derivatives, condensing.
+    pub linearization: usize,
+    /// The adjoint gradient with the objective (the backward sweep counted dense).
+    pub gradient: usize,
+    /// The objective.
+    pub objective: usize,
+}
+
+impl Condensed {
+    /// The condensed form of a validated model, or the mistakes only it shows: a `qp` model
+    /// that is not linear, a constant Hessian that is not positive definite.
+    pub fn new(model: &Model) -> syn::Result<Condensed> {
+        let mut lowered = model.lower();
+        let layout = Layout::new(model);
+        let jacobians = Jacobians::new(&mut lowered, &layout);
+        let functions = ModelFunctions::new(model, lowered, &jacobians);
+        let qp_mode = model.mode == Mode::Qp;
+        if qp_mode && !functions.is_linear() {
+            return Err(syn::Error::new(
+                model.mode_span,
+                "`qp` needs a linear model with constant coefficients, but the Jacobian of the \
+                 dynamics or of an output depends on the state, input or a run-time parameter: \
+                 use `solver ltv;`",
+            ));
+        }
+        let (ns, nuc, no) = (layout.ns, layout.nuc, layout.observed.len());
+        let size = layout.np * (ns * ns * nuc + nuc * nuc * no.max(1));
+        let unroll = model.unroll.unwrap_or(size <= UNROLL_THRESHOLD);
+        let condensing = Condensing::new(&layout, &functions, qp_mode, unroll);
+        let factor = match &condensing.hessian {
+            Some(h) => Some(constant_factor(model, &layout, h)?),
+            None => None,
+        };
+        let operations = OperationCounts::new(
+            qp_mode,
+            &layout,
+            &functions,
+            condensing.operations(layout.np),
+        );
+        Ok(Condensed {
+            layout,
+            functions,
+            condensing,
+            unroll,
+            factor,
+            operations,
+        })
+    }
+}
+
+impl OperationCounts {
+    fn new(
+        qp_mode: bool,
+        layout: &Layout,
+        f: &ModelFunctions,
+        condensing_operations: usize,
+    ) -> OperationCounts {
+        let (ns, nu, np, nuc) = (layout.ns, layout.nu, layout.np, layout.nuc);
+        let nobs = layout.observed.len();
+        let ops = |ids: &[crate::symbolic::Id]| f.operations(ids);
+        // The penalties' operations, one entry each, in one of their functions.
+        let penalties_ops = |code: fn(&PenaltyFunction) -> &[crate::symbolic::Id]| {
+            f.penalties.iter().map(|pf| ops(code(pf))).sum::<usize>()
+        };
+        let (step, linearize) = (ops(&f.step), ops(&f.linearize));
+        let (observe, observed) = (ops(&f.observe), ops(&f.observed));
+        let per_stage_model_ops =
+            if qp_mode { step } else { linearize } + observe + penalties_ops(|pf| &pf.code);
+        // The adjoint gradient: the forward pass with the step's Jacobians and the
+        // penalties' gradients, and the backward sweep (counted dense: the Jacobians'
+        // transposes times the costate, the observed quantities' weighted errors), then the
+        // moves' terms.
+        OperationCounts {
+            linearization: np * per_stage_model_ops + condensing_operations + 2 * nuc * nuc,
+            gradient: np
+                * (linearize
+                    + observe
+                    + penalties_ops(|pf| &pf.gradient)
+                    + 2 * (ns * ns + ns * nu + nobs * ns + nobs))
+                + 8 * nuc,
+            objective: np * (step + observed + penalties_ops(|pf| &pf.value) + 3 * nobs) + 6 * nuc,
+        }
+    }
+}
+
+/// The rows of `L^-1` of mode `qp`'s constant Hessian (the moves' block and the slacks'
+/// diagonal), or the error that it is not positive definite.
+fn constant_factor(model: &Model, layout: &Layout, hm: &[Vec<f64>]) -> syn::Result<Vec<Vec<f64>>> {
+    let (nuc, n, np) = (layout.nuc, layout.n(), layout.np);
+    let mut h = vec![vec![0.0; n]; n];
+    for a in 0..nuc {
+        for b in 0..nuc {
+            h[a][b] = hm[a][b];
+        }
+    }
+    for (s, side) in layout.soft.iter().enumerate() {
+        for k in 0..np {
+            let v = nuc + s * np + k;
+            h[v][v] = 2.0 * side.weight * mpc_runtime::mpc::SOFT_L2_PER_L1;
+        }
+    }
+    inverse_factor(&h).ok_or_else(|| {
+        syn::Error::new(
+            model.mode_span,
+            "the condensed QP Hessian is not positive definite, so the minimiser is not \
+             unique: give every input a weight (`input weight ...;`) or track enough \
+             quantities",
+        )
+    })
+}
+
+/// Rows of `L^-1` for `H = L L'` (Cholesky), or `None` when `H` is not positive definite.
+fn inverse_factor(h: &[Vec<f64>]) -> Option<Vec<Vec<f64>>> {
+    let n = h.len();
+    let m = nalgebra::DMatrix::from_fn(n, n, |i, j| h[i][j]);
+    let chol = m.cholesky()?;
+    let l = chol.l();
+    let l_inv = l.solve_lower_triangular(&nalgebra::DMatrix::identity(n, n))?;
+    if l_inv.iter().any(|x| !x.is_finite()) {
+        return None;
+    }
+    Some(
+        (0..n)
+            .map(|i| (0..n).map(|j| l_inv[(i, j)]).collect())
+            .collect(),
+    )
+}

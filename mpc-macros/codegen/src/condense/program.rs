@@ -1,0 +1,460 @@
+//! The condensing as programs: graphs whose placeholders ([`Source`]) are read at run time
+//! and whose outputs are stored in the QP or the workspace ([`Place`]). Either all stages
+//! are chained in one program (unrolled), or one stage's program is the body of a loop
+//! whose running sums and sensitivities are placeholders; both evaluate the same
+//! operations in the same order.
+
+use crate::symbolic::{Graph, Id, Schedule};
+
+use super::{Condenser, Entry, Layout, ModelFunctions, Running, SoftRow, StageInputs, lower_index};
+
+/// The stage an expression reads: a given one (unrolled) or the loop's `k`.
+#[derive(Clone, Copy, Debug)]
+pub enum Stage {
+    /// Stage `k`.
+    At(usize),
+    /// The loop's stage.
+    Loop,
+}
+
+/// Where a placeholder of a condensing graph is read from at run time.
+#[derive(Clone, Copy, Debug)]
+pub enum Source {
+    /// The nominal moves, flat.
+    Ubar(usize),
+    /// The input reference.
+    Uref(usize),
+    /// The input applied before.
+    Uprev(usize),
+    /// A stage's non-constant `linearize` entry (Jacobian, then curvature).
+    Jac(Stage, usize),
+    /// A stage's observed value.
+    Obs(Stage, usize),
+    /// A stage's non-constant `observe` entry (Jacobian, then curvature).
+    ObsJac(Stage, usize),
+    /// A stage's reference row, by column.
+    Ref(Stage, usize),
+    /// The running sensitivities (state, move variable).
+    Sens(usize, usize),
+    /// The second-order sensitivities (state, packed pair), exact Hessian only.
+    Curv(usize, usize),
+    /// The running Hessian sum.
+    H(usize, usize),
+    /// The running gradient sum.
+    G(usize),
+    /// 1 when the loop's stage applies move `j`, else 0.
+    Applies(usize),
+    /// Penalty `j`'s clipped Hessian entry at a stage.
+    PenH(Stage, usize, usize),
+    /// Penalty `j`'s gradient entry at a stage.
+    PenG(Stage, usize, usize),
+}
+
+/// A soft row: its slot (`side * Np`) plus a stage.
+#[derive(Clone, Copy, Debug)]
+pub struct Row {
+    /// The first row of its soft side.
+    pub base: usize,
+    /// The stage, added to `base`.
+    pub stage: Stage,
+}
+
+/// Where a program's output is stored.
+#[derive(Clone, Copy, Debug)]
+pub enum Place {
+    /// The QP Hessian, `(a, b)` with `b <= a`, mirrored above the diagonal.
+    Hessian(usize, usize),
+    /// The QP gradient.
+    Gradient(usize),
+    /// A soft row's coefficient of move variable `c`.
+    RowCoefficient(Row, usize),
+    /// A soft row's offset.
+    Offset(Row),
+    /// The loop's running Hessian sum, lower triangle.
+    HessianSum(usize, usize),
+    /// The loop's running gradient sum.
+    GradientSum(usize),
+    /// The loop's running sensitivities.
+    Sensitivity(usize, usize),
+    /// The loop's second-order sensitivities.
+    Curvature(usize, usize),
+}
+
+/// A graph output and where it is stored.
+#[derive(Clone, Copy, Debug)]
+pub struct Store {
+    /// The output.
+    pub id: Id,
+    /// Its place.
+    pub place: Place,
+}
+
+/// A graph, where its placeholders come from, and what it stores.
+pub struct Program {
+    /// The graph.
+    pub graph: Graph,
+    /// Per graph input, its source.
+    pub sources: Vec<Source>,
+    /// The outputs stored.
+    pub stores: Vec<Store>,
+}
+
+impl Program {
+    /// The stores that are constants of the graph, with their values.
+    pub fn constants(&self) -> impl Iterator<Item = (&Store, f64)> {
+        self.stores
+            .iter()
+            .filter_map(|s| self.graph.as_constant(s.id).map(|v| (s, v)))
+    }
+
+    /// The stores computed at run time.
+    pub fn variables(&self) -> Vec<&Store> {
+        let g = &self.graph;
+        self.stores
+            .iter()
+            .filter(|s| g.as_constant(s.id).is_none())
+            .collect()
+    }
+
+    /// The arithmetic operations of the run-time stores.
+    pub fn operations(&self) -> usize {
+        let ids: Vec<Id> = self.variables().iter().map(|s| s.id).collect();
+        Schedule::new(&self.graph, &ids).operations
+    }
+}
+
+/// The looped condensing: the sums before the stages, one stage's body, the last stage's.
+pub struct Looped {
+    /// Sets the running sums.
+    pub start: Program,
+    /// The body for stages `0 .. Np - 1`.
+    pub stage: Program,
+    /// The body for the last stage (with the terminal terms).
+    pub last: Program,
+    /// The loop sums the Hessian (it is not a constant, as in mode `qp`).
+    pub sums_hessian: bool,
+}
+
+/// The condensing of one controller.
+pub struct Condensing {
+    /// The stages chained in one program: the code when unrolled; in mode `qp`, also the
+    /// constants (the Hessian, the rows' coefficients) the workspace starts with.
+    pub unrolled: Option<Program>,
+    /// The looped code, when not unrolled.
+    pub looped: Option<Looped>,
+    /// Mode `qp`: the Hessian's move block, a constant.
+    pub hessian: Option<Vec<Vec<f64>>>,
+}
+
+impl Condensing {
+    /// The condensing of `layout` with the functions `f`; `qp_mode` when the Hessian is a
+    /// constant, unrolled or looped by `unroll`.
+    pub fn new(layout: &Layout, f: &ModelFunctions, qp_mode: bool, unroll: bool) -> Condensing {
+        let unrolled = (qp_mode || unroll).then(|| unrolled(layout, f));
+        let hessian = unrolled
+            .as_ref()
+            .filter(|_| qp_mode)
+            .map(|p| constant_hessian(layout, p));
+        let looped = (!unroll).then(|| Looped {
+            start: loop_start(layout, qp_mode),
+            stage: loop_body(layout, f, qp_mode, false),
+            last: loop_body(layout, f, qp_mode, true),
+            sums_hessian: !qp_mode,
+        });
+        Condensing {
+            unrolled,
+            looped,
+            hessian,
+        }
+    }
+
+    /// The arithmetic operations of one condensing at run time.
+    pub fn operations(&self, np: usize) -> usize {
+        match (&self.looped, &self.unrolled) {
+            (Some(l), _) => {
+                l.start.operations() + l.stage.operations() * (np - 1) + l.last.operations()
+            }
+            (None, Some(u)) => u.operations(),
+            (None, None) => 0,
+        }
+    }
+}
+
+/// The Hessian's move block of an unrolled program whose Hessian is constant (`NaN` where
+/// an entry is not).
+fn constant_hessian(layout: &Layout, p: &Program) -> Vec<Vec<f64>> {
+    let mut h = vec![vec![f64::NAN; layout.nuc]; layout.nuc];
+    for s in &p.stores {
+        if let Place::Hessian(a, b) = s.place {
+            let v = p.graph.as_constant(s.id).unwrap_or(f64::NAN);
+            h[a][b] = v;
+            h[b][a] = v;
+        }
+    }
+    h
+}
+
+/// A condensing graph being built, and where its placeholders come from.
+struct Builder<'a> {
+    c: Condenser<'a>,
+    sources: Vec<Source>,
+}
+
+impl<'a> Builder<'a> {
+    fn new(layout: &'a Layout) -> Self {
+        let c = Condenser::new(layout);
+        let sources = (0..layout.nuc).map(Source::Ubar).collect();
+        Builder { c, sources }
+    }
+
+    fn program(self, stores: Vec<Store>) -> Program {
+        Program {
+            graph: self.c.graph,
+            sources: self.sources,
+            stores,
+        }
+    }
+
+    fn input(&mut self, s: Source) -> Id {
+        self.sources.push(s);
+        self.c.graph.input()
+    }
+
+    fn entry(&mut self, e: &Entry, s: impl Fn(usize) -> Source) -> Id {
+        match *e {
+            Entry::Constant(v) => self.c.graph.constant(v),
+            Entry::Variable(i) => self.input(s(i)),
+        }
+    }
+
+    fn start(&mut self) -> Running {
+        let nu = self.c.layout.nu;
+        let uref: Vec<Id> = (0..nu).map(|i| self.input(Source::Uref(i))).collect();
+        let uprev: Vec<Id> = (0..nu).map(|i| self.input(Source::Uprev(i))).collect();
+        self.c.start(&uref, &uprev)
+    }
+
+    fn stage_inputs(
+        &mut self,
+        f: &ModelFunctions,
+        stage: Stage,
+        applies: Vec<Id>,
+        terminal: bool,
+    ) -> StageInputs {
+        let l = self.c.layout;
+        let dynamics = f
+            .jacobian
+            .0
+            .iter()
+            .map(|e| self.entry(e, |i| Source::Jac(stage, i)))
+            .collect();
+        let observed = (0..l.observed.len())
+            .map(|o| self.input(Source::Obs(stage, o)))
+            .collect();
+        let observed_dx = f
+            .observe_jacobian
+            .0
+            .iter()
+            .map(|e| self.entry(e, |i| Source::ObsJac(stage, i)))
+            .collect();
+        let reference = (0..l.reference.len())
+            .map(|c| self.input(Source::Ref(stage, c)))
+            .collect();
+        let nj = f.jacobian.1.len();
+        let dynamics_hess = f
+            .curvature
+            .0
+            .iter()
+            .map(|e| self.entry(e, |i| Source::Jac(stage, nj + i)))
+            .collect();
+        let noj = f.observe_jacobian.1.len();
+        let observed_hess = f
+            .observe_curvature
+            .0
+            .iter()
+            .map(|e| self.entry(e, |i| Source::ObsJac(stage, noj + i)))
+            .collect();
+        let penalties = f
+            .penalties
+            .iter()
+            .enumerate()
+            .map(|(j, pf)| {
+                let na = pf.args.len();
+                let hess = (0..na * (na + 1) / 2)
+                    .map(|i| self.input(Source::PenH(stage, j, i)))
+                    .collect();
+                let grad = (0..na)
+                    .map(|i| self.input(Source::PenG(stage, j, i)))
+                    .collect();
+                (pf.args.clone(), hess, grad)
+            })
+            .collect();
+        StageInputs {
+            dynamics,
+            observed,
+            observed_dx,
+            reference,
+            applies,
+            terminal,
+            penalties,
+            dynamics_hess,
+            observed_hess,
+        }
+    }
+}
+
+/// Stores for the Hessian's move block (with `with_h`), the gradient, the soft rows.
+fn qp_stores(
+    layout: &Layout,
+    run: &Running,
+    rows: &[(Stage, Vec<SoftRow>)],
+    with_h: bool,
+) -> Vec<Store> {
+    let mut stores = Vec::new();
+    if with_h {
+        for a in 0..layout.nuc {
+            for b in 0..=a {
+                stores.push(Store {
+                    id: run.h[lower_index(a, b)],
+                    place: Place::Hessian(a, b),
+                });
+            }
+        }
+    }
+    for (a, id) in run.g.iter().enumerate() {
+        stores.push(Store {
+            id: *id,
+            place: Place::Gradient(a),
+        });
+    }
+    stores.extend(row_stores(layout, rows, with_h));
+    stores
+}
+
+/// Stores for soft rows, per stage; the coefficients with `coeffs`.
+fn row_stores(layout: &Layout, rows: &[(Stage, Vec<SoftRow>)], coeffs: bool) -> Vec<Store> {
+    let mut stores = Vec::new();
+    for (stage, stage_rows) in rows {
+        for (s, row) in stage_rows.iter().enumerate() {
+            let r = Row {
+                base: s * layout.np,
+                stage: *stage,
+            };
+            if coeffs {
+                for (c, id) in row.coeffs.iter().enumerate() {
+                    stores.push(Store {
+                        id: *id,
+                        place: Place::RowCoefficient(r, c),
+                    });
+                }
+            }
+            stores.push(Store {
+                id: row.offset,
+                place: Place::Offset(r),
+            });
+        }
+    }
+    stores
+}
+
+/// Stores of the running sums of a loop: the Hessian's (with `with_h`) and the gradient's.
+fn sum_stores(layout: &Layout, run: &Running, with_h: bool) -> Vec<Store> {
+    let mut stores = Vec::new();
+    if with_h {
+        for a in 0..layout.nuc {
+            for b in 0..=a {
+                stores.push(Store {
+                    id: run.h[lower_index(a, b)],
+                    place: Place::HessianSum(a, b),
+                });
+            }
+        }
+    }
+    for (a, id) in run.g.iter().enumerate() {
+        stores.push(Store {
+            id: *id,
+            place: Place::GradientSum(a),
+        });
+    }
+    stores
+}
+
+/// All stages chained in one program.
+fn unrolled(layout: &Layout, f: &ModelFunctions) -> Program {
+    let mut g = Builder::new(layout);
+    let mut run = g.start();
+    let mut rows = Vec::new();
+    for k in 0..layout.np {
+        let applies = (0..layout.nc)
+            .map(|j| {
+                g.c.graph
+                    .constant(if layout.move_of(k) == j { 1.0 } else { 0.0 })
+            })
+            .collect();
+        let input = g.stage_inputs(f, Stage::At(k), applies, k + 1 == layout.np);
+        let (next, stage_rows) = g.c.stage(&input, &run);
+        run = next;
+        rows.push((Stage::At(k), stage_rows));
+    }
+    let stores = qp_stores(layout, &run, &rows, true);
+    g.program(stores)
+}
+
+/// The sums before the loop's first stage.
+fn loop_start(layout: &Layout, qp_mode: bool) -> Program {
+    let mut g = Builder::new(layout);
+    let run = g.start();
+    let stores = sum_stores(layout, &run, !qp_mode);
+    g.program(stores)
+}
+
+/// One stage of the loop: the last one adds the terminal terms.
+fn loop_body(layout: &Layout, f: &ModelFunctions, qp_mode: bool, terminal: bool) -> Program {
+    let (nuc, ns) = (layout.nuc, layout.ns);
+    let pairs = layout.move_pairs();
+    let mut g = Builder::new(layout);
+    let zero = g.c.graph.constant(0.0);
+    let sens = (0..ns * nuc)
+        .map(|x| g.input(Source::Sens(x / nuc, x % nuc)))
+        .collect();
+    let mut h = vec![zero; nuc * (nuc + 1) / 2];
+    if !qp_mode {
+        for a in 0..nuc {
+            for b in 0..=a {
+                h[lower_index(a, b)] = g.input(Source::H(a, b));
+            }
+        }
+    }
+    let grad = (0..nuc).map(|a| g.input(Source::G(a))).collect();
+    let curv = (0..ns * pairs)
+        .filter(|_| layout.exact_hessian)
+        .map(|x| g.input(Source::Curv(x / pairs, x % pairs)))
+        .collect();
+    let applies = (0..layout.nc)
+        .map(|j| g.input(Source::Applies(j)))
+        .collect();
+    let input = g.stage_inputs(f, Stage::Loop, applies, terminal);
+    let run = Running {
+        sens,
+        h,
+        g: grad,
+        curv,
+    };
+    let (next, rows) = g.c.stage(&input, &run);
+    let mut stores = Vec::new();
+    for (x, id) in next.sens.iter().enumerate() {
+        stores.push(Store {
+            id: *id,
+            place: Place::Sensitivity(x / nuc, x % nuc),
+        });
+    }
+    for (x, id) in next.curv.iter().enumerate() {
+        stores.push(Store {
+            id: *id,
+            place: Place::Curvature(x / pairs, x % pairs),
+        });
+    }
+    stores.extend(sum_stores(layout, &next, !qp_mode));
+    stores.extend(row_stores(layout, &[(Stage::Loop, rows)], !qp_mode));
+    g.program(stores)
+}

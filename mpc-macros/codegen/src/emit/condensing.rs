@@ -1,0 +1,206 @@
+//! The condensing programs of [`crate::condense`] as Rust: each placeholder read from where
+//! its [`Source`] says, each output stored where its [`Place`] says, unrolled or as a loop
+//! over the stages.
+
+use proc_macro2::TokenStream;
+use quote::{format_ident, quote};
+
+use super::code::{constant, index, straight_line};
+use crate::condense::{Condensing, Layout, Place, Program, Source, Stage};
+
+/// The condensing code.
+pub struct CondensingCode {
+    /// Unrolled over the stages, or a loop.
+    pub unrolled: bool,
+    /// The stores of constants, run once when the workspace is made.
+    pub init: TokenStream,
+    /// The code of each condensing.
+    pub per_solve: TokenStream,
+}
+
+impl quote::ToTokens for Stage {
+    fn to_tokens(&self, tokens: &mut TokenStream) {
+        match self {
+            Stage::At(k) => index(*k).to_tokens(tokens),
+            Stage::Loop => format_ident!("k").to_tokens(tokens),
+        }
+    }
+}
+
+/// The code of `c`.
+pub fn condensing(layout: &Layout, c: &Condensing) -> CondensingCode {
+    let mut init = TokenStream::new();
+    let mut per_solve = TokenStream::new();
+    if let Some(u) = &c.unrolled {
+        let (code, constants) = stores(layout, u);
+        init.extend(constants);
+        per_solve = code;
+    }
+    let Some(l) = &c.looped else {
+        return CondensingCode {
+            unrolled: true,
+            init,
+            per_solve,
+        };
+    };
+    let (nuc, ns, np) = (layout.nuc, layout.ns, layout.np);
+    let pairs = layout.move_pairs();
+    // The start's constants go to the per-solve code too: the sums are overwritten.
+    let (start_code, start_init) = stores(layout, &l.start);
+    // So do a stage's: the loop writes every stage.
+    let body = |p: &Program| {
+        let (code, constants) = stores(layout, p);
+        quote!({ #code #constants })
+    };
+    let (stage, last) = (body(&l.stage), body(&l.last));
+    let zero = quote!(<T as ::mpc_runtime::Real>::ZERO);
+    let last_k = np - 1;
+    let copy_h = l.sums_hessian.then(|| {
+        quote! {
+            for a in 0..#nuc {
+                for b in 0..=a {
+                    qp.h[a][b] = self.hsum[a][b];
+                    qp.h[b][a] = self.hsum[a][b];
+                }
+            }
+        }
+    });
+    let reset_curv = layout
+        .exact_hessian
+        .then(|| quote!(self.curv = [[#zero; #pairs]; #ns];));
+    CondensingCode {
+        unrolled: false,
+        init,
+        per_solve: quote! {
+            #start_code
+            #start_init
+            self.sens = [[#zero; #nuc]; #ns];
+            #reset_curv
+            for k in 0..#last_k #stage
+            {
+                let k: usize = #last_k;
+                #last
+            }
+            #copy_h
+            for a in 0..#nuc {
+                qp.g[a] = self.gsum[a];
+            }
+        },
+    }
+}
+
+/// The code storing a program's outputs: a block computing and storing the run-time ones,
+/// and the stores of the constant ones.
+fn stores(layout: &Layout, p: &Program) -> (TokenStream, TokenStream) {
+    let ty = quote!(T);
+    let variables = p.variables();
+    let ids: Vec<_> = variables.iter().map(|s| s.id).collect();
+    let input = |k: u32| source(layout, p.sources[k as usize]);
+    let sl = straight_line(&p.graph, &ids, &ty, "c", &input);
+    let body = sl.body;
+    let assign = variables
+        .iter()
+        .zip(&sl.values)
+        .map(|(s, v)| store(s.place, v));
+    let init = p
+        .constants()
+        .map(|(s, v)| store(s.place, &constant(&ty, v)));
+    (quote!({ #body #( #assign )* }), quote!(#( #init )*))
+}
+
+/// `place = value;`, and the mirrored place too for the Hessian.
+fn store(place: Place, v: &TokenStream) -> TokenStream {
+    let row = |r: crate::condense::Row| {
+        let (base, stage) = (index(r.base), r.stage);
+        quote!(#base + #stage)
+    };
+    match place {
+        Place::Hessian(a, b) => {
+            let (ia, ib) = (index(a), index(b));
+            let mirror = (a != b).then(|| quote!(qp.h[#ib][#ia] = #v;));
+            quote!(qp.h[#ia][#ib] = #v; #mirror)
+        }
+        Place::Gradient(a) => {
+            let a = index(a);
+            quote!(qp.g[#a] = #v;)
+        }
+        Place::RowCoefficient(r, c) => {
+            let (r, c) = (row(r), index(c));
+            quote!(qp.a[#r][#c] = #v;)
+        }
+        Place::Offset(r) => {
+            let r = row(r);
+            quote!(self.offset[#r] = #v;)
+        }
+        Place::HessianSum(a, b) => quote!(self.hsum[#a][#b] = #v;),
+        Place::GradientSum(a) => quote!(self.gsum[#a] = #v;),
+        Place::Sensitivity(i, c) => quote!(self.sens[#i][#c] = #v;),
+        Place::Curvature(i, e) => quote!(self.curv[#i][#e] = #v;),
+    }
+}
+
+/// The Rust expression of a placeholder.
+fn source(layout: &Layout, s: Source) -> TokenStream {
+    let one = quote!(<T as ::mpc_runtime::Real>::ONE);
+    let zero = quote!(<T as ::mpc_runtime::Real>::ZERO);
+    let last = index(layout.nc - 1);
+    let nu = layout.nu;
+    match s {
+        Source::Ubar(c) => {
+            let (j, i) = (index(c / nu), index(c % nu));
+            quote!(moves[#j][#i])
+        }
+        Source::Uref(i) => {
+            let i = index(i);
+            quote!(uref[#i])
+        }
+        Source::Uprev(i) => {
+            let i = index(i);
+            quote!(uprev[#i])
+        }
+        Source::Jac(s, i) => {
+            let i = index(i);
+            quote!(self.jac[#s][#i])
+        }
+        Source::Obs(s, i) => {
+            let i = index(i);
+            quote!(self.obs[#s][#i])
+        }
+        Source::ObsJac(s, i) => {
+            let i = index(i);
+            quote!(self.obs_jac[#s][#i])
+        }
+        Source::Ref(s, c) => {
+            let c = index(c);
+            quote!(reference.track[#s][#c])
+        }
+        Source::Sens(i, c) => {
+            let (i, c) = (index(i), index(c));
+            quote!(self.sens[#i][#c])
+        }
+        Source::Curv(i, e) => {
+            let (i, e) = (index(i), index(e));
+            quote!(self.curv[#i][#e])
+        }
+        Source::H(a, b) => {
+            let (a, b) = (index(a), index(b));
+            quote!(self.hsum[#a][#b])
+        }
+        Source::G(a) => {
+            let a = index(a);
+            quote!(self.gsum[#a])
+        }
+        Source::Applies(j) => {
+            let j = index(j);
+            quote!(if k.min(#last) == #j { #one } else { #zero })
+        }
+        Source::PenH(s, j, i) => {
+            let (f, i) = (format_ident!("pen{}_h", j), index(i));
+            quote!(self.#f[#s][#i])
+        }
+        Source::PenG(s, j, i) => {
+            let (f, i) = (format_ident!("pen{}_g", j), index(i));
+            quote!(self.#f[#s][#i])
+        }
+    }
+}

@@ -1,0 +1,113 @@
+//! The objective's terms as code: the tracking, terminal and soft-bound terms at a stage,
+//! the input and increment terms of the moves, each beside its derivative.
+
+use proc_macro2::TokenStream;
+use quote::quote;
+
+use super::code::constant;
+use super::kernels::limit_expr;
+use crate::condense::Layout;
+
+/// The objective's terms as code: what the linearisation, the adjoint gradient and the
+/// prediction sum at each stage and over the moves, beside each term its derivative in the
+/// observed quantities (`dy`, for the adjoint gradient).
+pub(super) struct Costs {
+    /// Stage `k`'s tracking and soft-bound terms, at `obs`.
+    pub(super) stage: TokenStream,
+    /// Their derivatives in the observed quantities, into `dy`.
+    pub(super) stage_derivative: TokenStream,
+    /// The terminal terms (at the last stage), if any.
+    pub(super) terminal: Option<TokenStream>,
+    /// Their derivatives.
+    pub(super) terminal_derivative: Option<TokenStream>,
+    /// The input and increment terms of `moves`.
+    pub(super) moves: TokenStream,
+    /// Their gradient in the moves, into the flat `grad`.
+    pub(super) moves_gradient: TokenStream,
+}
+
+impl Costs {
+    pub(super) fn new(layout: &Layout) -> Costs {
+        let real = quote!(::mpc_runtime::Real);
+        let zero = quote!(<T as #real>::ZERO);
+        let t = |v: f64| constant(&quote!(T), v);
+        let term = |term: &crate::condense::Term| {
+            let (o, c) = (term.observed, term.column);
+            let (w, w2) = (t(term.weight), t(2.0 * term.weight));
+            (
+                quote! {
+                    let e = obs[#o] - reference.track[k][#c];
+                    cost += #w * e * e;
+                },
+                quote!(dy[#o] += #w2 * (obs[#o] - reference.track[k][#c]);),
+            )
+        };
+        let (mut stage, mut stage_derivative): (TokenStream, TokenStream) =
+            layout.track.iter().map(term).unzip();
+        let (terminal, terminal_derivative): (TokenStream, TokenStream) =
+            layout.terminal.iter().map(term).unzip();
+        for side in &layout.soft {
+            let o = side.observed;
+            let Some(limit) = limit_expr(&side.limit) else {
+                continue;
+            };
+            let (viol, sign) = if side.upper {
+                (quote!(obs[#o] - #limit), quote!(<T as #real>::ONE))
+            } else {
+                (quote!(#limit - obs[#o]), quote!(-<T as #real>::ONE))
+            };
+            let l2 = side.weight * mpc_runtime::mpc::SOFT_L2_PER_L1;
+            let (w, rho, rho2) = (t(side.weight), t(l2), t(2.0 * l2));
+            stage.extend(quote! {
+                let v = #viol;
+                if v > #zero {
+                    cost += #w * v + #rho * v * v;
+                }
+            });
+            stage_derivative.extend(quote! {
+                let v = #viol;
+                if v > #zero {
+                    dy[#o] += #sign * (#w + #rho2 * v);
+                }
+            });
+        }
+        let (nu, nc) = (layout.nu, layout.nc);
+        let mut moves = TokenStream::new();
+        let mut moves_gradient = TokenStream::new();
+        for i in 0..nu {
+            let (r, w) = (layout.input_weight[i], layout.rate_weight[i]);
+            let (r1, w1, r2, w2) = (t(r), t(w), t(2.0 * r), t(2.0 * w));
+            moves.extend(quote! {
+                for j in 0..#nc {
+                    let e = moves[j][#i] - uref[#i];
+                    let d = moves[j][#i] - if j == 0 { uprev[#i] } else { moves[j - 1][#i] };
+                    cost += #r1 * e * e + #w1 * d * d;
+                }
+            });
+            moves_gradient.extend(quote! {
+                for j in 0..#nc {
+                    let previous = if j == 0 { uprev[#i] } else { moves[j - 1][#i] };
+                    grad[j * #nu + #i] += #r2 * (moves[j][#i] - uref[#i]) + #w2 * (moves[j][#i] - previous);
+                    if j > 0 {
+                        grad[(j - 1) * #nu + #i] -= #w2 * (moves[j][#i] - previous);
+                    }
+                }
+            });
+        }
+        let present = |code: TokenStream| (!code.is_empty()).then_some(code);
+        Costs {
+            stage,
+            stage_derivative,
+            terminal: present(terminal),
+            terminal_derivative: present(terminal_derivative),
+            moves,
+            moves_gradient,
+        }
+    }
+
+    /// The terminal terms at the last stage `np - 1`, where there are any.
+    pub(super) fn at_terminal(code: &Option<TokenStream>, np: usize) -> Option<TokenStream> {
+        let last = np - 1;
+        code.as_ref().map(|c| quote!(if k == #last { #c }))
+    }
+}

@@ -1,0 +1,654 @@
+//! The kernels of one controller, the problem-specific half of the runtime's driver:
+//! `init`, `check`, `linearize` (simulate and linearise along given moves), `condense`,
+//! `bounds`, `factor`, the objective and its adjoint gradient, and their workspace. The
+//! condensing is printed by [`super::condensing`].
+
+use proc_macro2::TokenStream;
+use quote::{format_ident, quote};
+
+use super::code::constant;
+use super::condensing::CondensingCode;
+use super::costs::Costs;
+use super::solver::Names;
+use crate::condense::{Entry, Layout, ModelFunctions, PenaltyFunction};
+use crate::model::{Limit, Mode, Model};
+
+/// The kernels of one controller: their workspace struct and their `Kernels` impl.
+pub(super) struct KernelCode<'a> {
+    pub(super) model: &'a Model,
+    pub(super) layout: &'a Layout,
+    pub(super) f: &'a ModelFunctions,
+    pub(super) x: &'a Names,
+    pub(super) costs: &'a Costs,
+    pub(super) cond: &'a CondensingCode,
+    /// Mode `qp`'s constant factor is in the workspace.
+    pub(super) factor: bool,
+}
+
+impl KernelCode<'_> {
+    /// The workspace struct, and its impls.
+    pub(super) fn emit(&self) -> (TokenStream, TokenStream) {
+        let x = self.x;
+        let (name, kernels, kernels_trait) = (&x.name, &x.kernels, &x.kernels_trait);
+        let (state, reference, params) = (&x.state, &x.reference, &x.params);
+        let (ns, np, n) = (x.ns, x.np, x.n);
+        let (fields, defaults) = self.workspace();
+        let doc = format!("The kernels of [`{name}`]'s problem and their workspace.");
+        let exact = self.layout.exact_hessian.then(|| {
+            quote!(
+                const EXACT_HESSIAN: bool = true;
+            )
+        });
+        let factor = self.factor.then(|| {
+            quote! {
+                fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, #n>> {
+                    Some(&self.factor)
+                }
+            }
+        });
+        let gauss_newton = self.gauss_newton();
+        let methods = [
+            self.init(),
+            self.check(),
+            self.linearize(),
+            self.condense(),
+            self.bounds(),
+            self.increment_limits(),
+            self.gradient(),
+            self.predict(),
+        ];
+        let types = quote! {
+            #[doc = #doc]
+            #[derive(Clone, Debug)]
+            struct #kernels<T> {
+                #fields
+            }
+        };
+        let impls = quote! {
+            impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for #kernels<T> {
+                fn default() -> Self {
+                    Self { #defaults }
+                }
+            }
+
+            impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> #kernels_trait for #kernels<T> {
+                type State = #state<T>;
+                type Reference = #reference<T>;
+                type Params = #params<T>;
+                type States = [[T; #ns]; #np];
+                const LINEARIZATION_OPERATIONS: usize = #name::GENERATED_OPERATIONS;
+                const GRADIENT_OPERATIONS: usize = #name::GRADIENT_OPERATIONS;
+                const OBJECTIVE_OPERATIONS: usize = #name::OBJECTIVE_OPERATIONS;
+                #exact
+
+                #( #methods )*
+                #gauss_newton
+                #factor
+
+                fn states(&self) -> [[T; #ns]; #np] {
+                    ::core::array::from_fn(|k| self.xbar[k + 1])
+                }
+            }
+        };
+        (types, impls)
+    }
+
+    /// The workspace's fields and their zero values.
+    fn workspace(&self) -> (TokenStream, TokenStream) {
+        let (layout, f, x) = (self.layout, self.f, self.x);
+        let zero = quote!(<T as ::mpc_runtime::Real>::ZERO);
+        let (ns, np, nuc, n) = (x.ns, x.np, x.nuc, x.n);
+        let (np1, nj, no, noj) = (
+            np + 1,
+            f.linearize_entries(),
+            layout.observed.len(),
+            f.observe_entries(),
+        );
+        let mut fields = quote! {
+            xbar: [[T; #ns]; #np1],
+            jac: [[T; #nj]; #np],
+            obs: [[T; #no]; #np],
+            obs_jac: [[T; #noj]; #np],
+        };
+        let mut defaults = quote! {
+            xbar: [[#zero; #ns]; #np1],
+            jac: [[#zero; #nj]; #np],
+            obs: [[#zero; #no]; #np],
+            obs_jac: [[#zero; #noj]; #np],
+        };
+        for (j, pf) in f.penalties.iter().enumerate() {
+            let (fh, fg) = (format_ident!("pen{}_h", j), format_ident!("pen{}_g", j));
+            let na = pf.args.len();
+            let nh = na * (na + 1) / 2;
+            fields.extend(quote!(#fh: [[T; #nh]; #np], #fg: [[T; #na]; #np],));
+            defaults.extend(quote!(#fh: [[#zero; #nh]; #np], #fg: [[#zero; #na]; #np],));
+        }
+        let nsoft = layout.slacks();
+        if nsoft > 0 {
+            fields.extend(quote!(offset: [T; #nsoft],));
+            defaults.extend(quote!(offset: [#zero; #nsoft],));
+        }
+        if !self.cond.unrolled {
+            fields
+                .extend(quote!(sens: [[T; #nuc]; #ns], hsum: [[T; #nuc]; #nuc], gsum: [T; #nuc],));
+            defaults.extend(quote!(sens: [[#zero; #nuc]; #ns], hsum: [[#zero; #nuc]; #nuc], gsum: [#zero; #nuc],));
+            if layout.exact_hessian {
+                let pairs = layout.move_pairs();
+                fields.extend(quote!(curv: [[T; #pairs]; #ns],));
+                defaults.extend(quote!(curv: [[#zero; #pairs]; #ns],));
+            }
+        }
+        if self.factor {
+            let name = &x.name;
+            fields.extend(quote!(factor: ::mpc_runtime::qp::QpFactor<T, #n>,));
+            defaults.extend(quote! {
+                factor: ::mpc_runtime::__private::block_factor(&#name::FACTOR, #name::SLACK_FACTOR),
+            });
+        }
+        (fields, defaults)
+    }
+
+    /// What never changes in the QP: the slacks' weights and bounds, the rows' slack and
+    /// increment coefficients, and whatever the condensing found constant.
+    fn init(&self) -> TokenStream {
+        let (layout, x) = (self.layout, self.x);
+        let (nu, nc, np, nuc, n, m) = (x.nu, x.nc, x.np, x.nuc, x.n, x.m);
+        let t = |v: f64| constant(&quote!(T), v);
+        let mut init = self.cond.init.clone();
+        for (s, side) in layout.soft.iter().enumerate() {
+            let l1 = t(side.weight);
+            let l2 = t(2.0 * side.weight * mpc_runtime::mpc::SOFT_L2_PER_L1);
+            let sign = t(if side.upper { -1.0 } else { 1.0 });
+            let base = s * np;
+            init.extend(quote! {
+                for k in 0..#np {
+                    let (v, r) = (#nuc + #base + k, #base + k);
+                    qp.h[v][v] = #l2;
+                    qp.g[v] = #l1;
+                    qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+                    qp.a[r][v] = #sign;
+                }
+            });
+        }
+        let (rows, nrate) = (layout.slacks(), layout.rate.len());
+        for (t, (i, _, _)) in layout.rate.iter().enumerate() {
+            init.extend(quote! {
+                for j in 1..#nc {
+                    let r = #rows + (j - 1) * #nrate + #t;
+                    qp.a[r][j * #nu + #i] = <T as ::mpc_runtime::Real>::ONE;
+                    qp.a[r][(j - 1) * #nu + #i] = -<T as ::mpc_runtime::Real>::ONE;
+                }
+            });
+        }
+        quote! {
+            fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, #n, #m>) {
+                #init
+            }
+        }
+    }
+
+    fn check(&self) -> TokenStream {
+        let x = self.x;
+        let (state, reference, params) = (&x.state, &x.reference, &x.params);
+        quote! {
+            fn check(state: &#state<T>, reference: &#reference<T>, params: &#params<T>) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+                use ::mpc_runtime::mpc::{Argument, SolveError};
+                let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+                if !finite(&state.to_array()) {
+                    return Err(SolveError::NonFinite(Argument::State));
+                }
+                if !reference.track.iter().all(|r| finite(r)) || !finite(&reference.input.to_array()) {
+                    return Err(SolveError::NonFinite(Argument::Reference));
+                }
+                if !finite(&reference.previous_input.to_array()) {
+                    return Err(SolveError::NonFinite(Argument::PreviousInput));
+                }
+                if !params.is_finite() {
+                    return Err(SolveError::NonFinite(Argument::Params));
+                }
+                Ok(())
+            }
+        }
+    }
+
+    /// The simulation and linearisation along `moves`, the penalties' clipped Hessians and
+    /// gradients summed over their arrays' entries at each predicted state, and the objective
+    /// of `moves` from the values it makes anyway (the line search needs no other pass at a
+    /// point the SQP linearises).
+    fn linearize(&self) -> TokenStream {
+        let (model, layout, f, x) = (self.model, self.layout, self.f, self.x);
+        let (name, args, moves_ty) = (&x.name, x.arguments(), x.moves());
+        let (np, last) = (x.np, x.nc - 1);
+        let real = quote!(::mpc_runtime::Real);
+        let zero = quote!(<T as #real>::ZERO);
+        let simulate = if model.mode == Mode::Qp {
+            quote!(let next = #name::step(&self.xbar[k], &u, &p);)
+        } else {
+            quote! {
+                let (next, jac) = #name::linearize(&self.xbar[k], &u, &p);
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+            }
+        };
+        let mut penalties = TokenStream::new();
+        for (j, pf) in f.penalties.iter().enumerate() {
+            let (fh, fg) = (format_ident!("pen{}_h", j), format_ident!("pen{}_g", j));
+            let fname = format_ident!("penalty{}", j);
+            let na = pf.args.len();
+            let nh = na * (na + 1) / 2;
+            let entries = penalty_entries(model, pf);
+            // The exact Hessian takes the penalty's own; Gauss-Newton its semidefinite part.
+            let clip = (!layout.exact_hessian).then(
+                || quote!(let hess = ::mpc_runtime::__private::clip_psd::<T, #na, #nh>(&hess);),
+            );
+            penalties.extend(quote! {
+                let mut h = [#zero; #nh];
+                let mut g = [#zero; #na];
+                for e in #entries {
+                    let (value, grad, hess) = #name::#fname(&next, &p, &e);
+                    cost += value;
+                    #clip
+                    for i in 0..#nh { h[i] += hess[i]; }
+                    for i in 0..#na { g[i] += grad[i]; }
+                }
+                finite_model = finite_model & finite(&h) & finite(&g);
+                self.#fh[k] = h;
+                self.#fg[k] = g;
+            });
+        }
+        let (stage, moves) = (&self.costs.stage, &self.costs.moves);
+        let terminal = Costs::at_terminal(&self.costs.terminal, np);
+        quote! {
+            #[inline(always)]
+            fn linearize(&mut self, moves: &#moves_ty, #args) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+                let finite = |v: &[T]| v.iter().fold(true, |ok, x| ok & #real::is_finite(*x));
+                let p = params.scalars();
+                let uref = reference.input.to_array();
+                let uprev = reference.previous_input.to_array();
+                let mut cost = #zero;
+                // Checked as the values are made (the state, by `check`).
+                let mut finite_model = true;
+                self.xbar[0] = state.to_array();
+                for k in 0..#np {
+                    let u = moves[k.min(#last)];
+                    #simulate
+                    let (obs, obs_jac) = #name::observe(&next, &p);
+                    finite_model = finite_model & finite(&next) & finite(&obs) & finite(&obs_jac);
+                    #stage
+                    #terminal
+                    self.obs[k] = obs;
+                    self.obs_jac[k] = obs_jac;
+                    #penalties
+                    self.xbar[k + 1] = next;
+                }
+                #moves
+                if !finite_model {
+                    return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+                }
+                Ok(cost)
+            }
+        }
+    }
+
+    /// The condensing of the last linearisation.
+    fn condense(&self) -> TokenStream {
+        let x = self.x;
+        let (reference, moves_ty, n, m) = (&x.reference, x.moves(), x.n, x.m);
+        let code = &self.cond.per_solve;
+        quote! {
+            #[inline(always)]
+            fn condense(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, #n, #m>, moves: &#moves_ty, reference: &#reference<T>) {
+                let uref = reference.input.to_array();
+                let uprev = reference.previous_input.to_array();
+                #code
+            }
+        }
+    }
+
+    /// With the exact Hessian: the model's curvature entries zeroed, each stage's penalty
+    /// Hessian clipped to its semidefinite part.
+    fn gauss_newton(&self) -> Option<TokenStream> {
+        let (layout, f, x) = (self.layout, self.f, self.x);
+        if !layout.exact_hessian {
+            return None;
+        }
+        let np = x.np;
+        let zero = quote!(<T as ::mpc_runtime::Real>::ZERO);
+        let mut body = TokenStream::new();
+        let (jac_from, nj) = (f.jacobian.1.len(), f.linearize_entries());
+        if jac_from < nj {
+            body.extend(quote!(for i in #jac_from..#nj { self.jac[k][i] = #zero; }));
+        }
+        let (obs_from, noj) = (f.observe_jacobian.1.len(), f.observe_entries());
+        if obs_from < noj {
+            body.extend(quote!(for i in #obs_from..#noj { self.obs_jac[k][i] = #zero; }));
+        }
+        for (j, pf) in f.penalties.iter().enumerate() {
+            let fh = format_ident!("pen{}_h", j);
+            let na = pf.args.len();
+            let nh = na * (na + 1) / 2;
+            body.extend(quote!(self.#fh[k] = ::mpc_runtime::__private::clip_psd::<T, #na, #nh>(&self.#fh[k]);));
+        }
+        Some(quote! {
+            fn gauss_newton(&mut self) {
+                for k in 0..#np {
+                    #body
+                }
+            }
+        })
+    }
+
+    /// The QP's bounds: the input box, within the increment limits from the previous input
+    /// for the first move; the increment rows' limits; the soft rows' limits less the
+    /// condensed offsets.
+    fn bounds(&self) -> TokenStream {
+        let (layout, x) = (self.layout, self.x);
+        let (nu, nc, np, n, m) = (x.nu, x.nc, x.np, x.n, x.m);
+        let (reference, params) = (&x.reference, &x.params);
+        let real = quote!(::mpc_runtime::Real);
+        let (lo, hi) = per_input(&layout.input_bounds, nu);
+        let mut body = quote! {
+            let lo: [T; #nu] = #lo;
+            let hi: [T; #nu] = #hi;
+            for j in 0..#nc {
+                for i in 0..#nu {
+                    qp.lb[j * #nu + i] = lo[i];
+                    qp.ub[j * #nu + i] = hi[i];
+                }
+            }
+        };
+        let (nsoft, nrate) = (layout.slacks(), layout.rate.len());
+        for (t, (i, lo, hi)) in layout.rate.iter().enumerate() {
+            if let Some(lo) = limit_expr(lo) {
+                body.extend(quote! {
+                    qp.lb[#i] = #real::max(qp.lb[#i], uprev[#i] + #lo);
+                    for j in 1..#nc { qp.lba[#nsoft + (j - 1) * #nrate + #t] = #lo; }
+                });
+            }
+            if let Some(hi) = limit_expr(hi) {
+                body.extend(quote! {
+                    qp.ub[#i] = #real::min(qp.ub[#i], uprev[#i] + #hi);
+                    for j in 1..#nc { qp.uba[#nsoft + (j - 1) * #nrate + #t] = #hi; }
+                });
+            }
+        }
+        for (s, side) in layout.soft.iter().enumerate() {
+            let base = s * np;
+            let Some(limit) = limit_expr(&side.limit) else {
+                continue;
+            };
+            let set = if side.upper {
+                quote!(qp.uba[r] = #limit - self.offset[r];)
+            } else {
+                quote!(qp.lba[r] = #limit - self.offset[r];)
+            };
+            body.extend(quote! {
+                for k in 0..#np {
+                    let r = #base + k;
+                    #set
+                }
+            });
+        }
+        quote! {
+            #[inline(always)]
+            fn bounds(&self, qp: &mut ::mpc_runtime::qp::QpProblem<T, #n, #m>, reference: &#reference<T>, params: &#params<T>) {
+                let p = params.scalars();
+                let uprev = reference.previous_input.to_array();
+                #body
+            }
+        }
+    }
+
+    /// Per input, the limits of its increments between moves.
+    fn increment_limits(&self) -> TokenStream {
+        let x = self.x;
+        let (nu, params) = (x.nu, &x.params);
+        let (lo, hi) = per_input(&self.layout.rate, nu);
+        quote! {
+            fn increment_limits(params: &#params<T>) -> [(T, T); #nu] {
+                let p = params.scalars();
+                let (lo, hi): ([T; #nu], [T; #nu]) = (#lo, #hi);
+                ::core::array::from_fn(|i| (lo[i], hi[i]))
+            }
+        }
+    }
+
+    /// The objective's gradient by the adjoint: a forward pass storing the Jacobians, then
+    /// `lambda = d cost / d x_{k+1}` swept back (`lambda_k = A_k' lambda_{k+1}` plus stage
+    /// k's cost gradient), each stage's `B_k' lambda` added to the move it applies.
+    fn gradient(&self) -> TokenStream {
+        let (model, f, x) = (self.model, self.f, self.x);
+        let (name, args, moves_ty) = (&x.name, x.arguments(), x.moves());
+        let (ns, nu, nc, np, nuc) = (x.ns, x.nu, x.nc, x.np, x.nuc);
+        let no = self.layout.observed.len();
+        let last = nc - 1;
+        let real = quote!(::mpc_runtime::Real);
+        let zero = quote!(<T as #real>::ZERO);
+        let entry_expr = |e: &Entry, place: &dyn Fn(usize) -> TokenStream| match *e {
+            Entry::Constant(v) => constant(&quote!(T), v),
+            Entry::Variable(i) => place(i),
+        };
+        let jac_at = |i: usize| quote!(self.jac[k][#i]);
+        let obs_jac_at = |i: usize| quote!(self.obs_jac[k][#i]);
+        let a_rows = (0..ns).map(|i| {
+            let row = (0..ns).map(|j| entry_expr(&f.jacobian.0[i * ns + j], &jac_at));
+            quote!([ #( #row ),* ])
+        });
+        let b_rows = (0..ns).map(|i| {
+            let row = (0..nu).map(|j| entry_expr(&f.jacobian.0[ns * ns + i * nu + j], &jac_at));
+            quote!([ #( #row ),* ])
+        });
+        let c_rows = (0..no).map(|o| {
+            let row = (0..ns).map(|i| entry_expr(&f.observe_jacobian.0[o * ns + i], &obs_jac_at));
+            quote!([ #( #row ),* ])
+        });
+        let mut forward = TokenStream::new();
+        let mut backward = TokenStream::new();
+        for (j, pf) in f.penalties.iter().enumerate() {
+            let fg = format_ident!("pen{}_g", j);
+            let gname = format_ident!("penalty{}_gradient", j);
+            let na = pf.args.len();
+            let entries = penalty_entries(model, pf);
+            forward.extend(quote! {
+                let mut g = [#zero; #na];
+                for e in #entries {
+                    let (value, grad) = #name::#gname(&next, &p, &e);
+                    cost += value;
+                    for i in 0..#na { g[i] += grad[i]; }
+                }
+                finite_model = finite_model & finite(&g);
+                self.#fg[k] = g;
+            });
+            let args = &pf.args;
+            backward.extend(quote! {
+                for (i, s) in [ #( #args ),* ].iter().enumerate() {
+                    lambda[*s] += self.#fg[k][i];
+                }
+            });
+        }
+        let costs = self.costs;
+        let (stage, stage_derivative, moves, moves_gradient) = (
+            &costs.stage,
+            &costs.stage_derivative,
+            &costs.moves,
+            &costs.moves_gradient,
+        );
+        let terminal = Costs::at_terminal(&costs.terminal, np);
+        let terminal_derivative = Costs::at_terminal(&costs.terminal_derivative, np);
+        quote! {
+            fn value_and_gradient(&mut self, moves: &#moves_ty, #args) -> Result<(T, #moves_ty), ::mpc_runtime::mpc::SolveError> {
+                let finite = |v: &[T]| v.iter().fold(true, |ok, x| ok & #real::is_finite(*x));
+                let p = params.scalars();
+                let uref = reference.input.to_array();
+                let uprev = reference.previous_input.to_array();
+                let mut cost = #zero;
+                let mut finite_model = true;
+                self.xbar[0] = state.to_array();
+                for k in 0..#np {
+                    let (next, jac) = #name::linearize(&self.xbar[k], &moves[k.min(#last)], &p);
+                    self.jac[k] = jac;
+                    let (obs, obs_jac) = #name::observe(&next, &p);
+                    #stage
+                    #terminal
+                    finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs) & finite(&obs_jac);
+                    self.obs[k] = obs;
+                    self.obs_jac[k] = obs_jac;
+                    #forward
+                    self.xbar[k + 1] = next;
+                }
+                if !finite_model {
+                    return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+                }
+                let mut grad = [#zero; #nuc];
+                let mut lambda = [#zero; #ns];
+                for k in (0..#np).rev() {
+                    let obs = &self.obs[k];
+                    let mut dy = [#zero; #no];
+                    #stage_derivative
+                    #terminal_derivative
+                    let c: [[T; #ns]; #no] = [ #( #c_rows ),* ];
+                    for o in 0..#no {
+                        for i in 0..#ns {
+                            lambda[i] += dy[o] * c[o][i];
+                        }
+                    }
+                    #backward
+                    let b: [[T; #nu]; #ns] = [ #( #b_rows ),* ];
+                    let m = k.min(#last);
+                    for i in 0..#nu {
+                        for r in 0..#ns {
+                            grad[m * #nu + i] += b[r][i] * lambda[r];
+                        }
+                    }
+                    let a: [[T; #ns]; #ns] = [ #( #a_rows ),* ];
+                    lambda = ::core::array::from_fn(|i| {
+                        let mut s = #zero;
+                        for r in 0..#ns {
+                            s += a[r][i] * lambda[r];
+                        }
+                        s
+                    });
+                }
+                #moves_gradient
+                #moves
+                if !finite(&grad) {
+                    return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+                }
+                Ok((cost, ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * #nu + i]))))
+            }
+        }
+    }
+
+    /// The objective of `moves` from `state` with the model simulated, the soft bounds'
+    /// slacks at their smallest (the violations) and the penalties summed over their
+    /// arrays' entries, and the states it simulated (inlined, so that the objective alone
+    /// stores none).
+    fn predict(&self) -> TokenStream {
+        let (model, f, x) = (self.model, self.f, self.x);
+        let (name, args, moves_ty) = (&x.name, x.arguments(), x.moves());
+        let (ns, np, last) = (x.ns, x.np, x.nc - 1);
+        let zero = quote!(<T as ::mpc_runtime::Real>::ZERO);
+        let penalties: TokenStream = f
+            .penalties
+            .iter()
+            .enumerate()
+            .map(|(j, pf)| {
+                let vname = format_ident!("penalty{}_value", j);
+                let entries = penalty_entries(model, pf);
+                quote! {
+                    for e in #entries {
+                        cost += #name::#vname(&x, &p, &e);
+                    }
+                }
+            })
+            .collect();
+        let (stage, moves) = (&self.costs.stage, &self.costs.moves);
+        let terminal = Costs::at_terminal(&self.costs.terminal, np);
+        quote! {
+            #[inline(always)]
+            fn predict(moves: &#moves_ty, #args) -> (T, [[T; #ns]; #np]) {
+                let p = params.scalars();
+                let uref = reference.input.to_array();
+                let uprev = reference.previous_input.to_array();
+                let mut cost = #zero;
+                let mut x = state.to_array();
+                let mut states = [[#zero; #ns]; #np];
+                for k in 0..#np {
+                    x = #name::step(&x, &moves[k.min(#last)], &p);
+                    states[k] = x;
+                    let obs = #name::observed(&x, &p);
+                    #stage
+                    #terminal
+                    #penalties
+                }
+                #moves
+                (cost, states)
+            }
+        }
+    }
+}
+
+/// The name of run-time array `k` (among the arrays): its field in the params record.
+fn array_name(model: &Model, k: usize) -> syn::Ident {
+    model.arrays().nth(k).expect("validated array").0.clone()
+}
+
+/// The entries a penalty sums over at a stage: its array's in use, or one empty entry.
+fn penalty_entries(model: &Model, pf: &PenaltyFunction) -> TokenStream {
+    match &pf.array {
+        Some((k, _)) => {
+            let field = array_name(model, *k);
+            quote!(params.#field.as_slice().iter().map(|e| e.to_array()))
+        }
+        None => quote!(::core::iter::once([<T as ::mpc_runtime::Real>::ZERO; 0])),
+    }
+}
+
+pub(super) fn limit_expr(l: &Limit) -> Option<TokenStream> {
+    match *l {
+        Limit::None => None,
+        Limit::Constant(v) => Some(constant(&quote!(T), v)),
+        Limit::Runtime { index, negated } => Some(if negated {
+            quote!(-p[#index])
+        } else {
+            quote!(p[#index])
+        }),
+    }
+}
+
+/// The tightest of `limits` (the largest lower or smallest upper limit, by `upper`), in
+/// declaration order; infinite when there is none.
+fn tightest(limits: Vec<TokenStream>, upper: bool) -> TokenStream {
+    let real = quote!(::mpc_runtime::Real);
+    let mut limits = limits.into_iter();
+    let Some(first) = limits.next() else {
+        return if upper {
+            quote!(<T as #real>::INFINITY)
+        } else {
+            quote!(-<T as #real>::INFINITY)
+        };
+    };
+    limits.fold(first, |acc, l| {
+        if upper {
+            quote!(#real::min(#acc, #l))
+        } else {
+            quote!(#real::max(#acc, #l))
+        }
+    })
+}
+
+/// Per input, the tightest limits among `bounds` (input, lower, upper), as two arrays.
+fn per_input(bounds: &[(usize, Limit, Limit)], nu: usize) -> (TokenStream, TokenStream) {
+    let side = |upper: bool| {
+        let items = (0..nu).map(|i| {
+            let limits = bounds
+                .iter()
+                .filter(|(j, _, _)| *j == i)
+                .filter_map(|(_, lo, hi)| limit_expr(if upper { hi } else { lo }))
+                .collect();
+            tightest(limits, upper)
+        });
+        quote!([ #( #items ),* ])
+    };
+    (side(false), side(true))
+}
