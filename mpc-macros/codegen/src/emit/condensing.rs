@@ -3,7 +3,7 @@
 //! over the stages.
 
 use proc_macro2::TokenStream;
-use quote::{format_ident, quote};
+use quote::{ToTokens, format_ident, quote};
 
 use super::code::{constant, index, straight_line};
 use crate::condense::{Condensing, Layout, Place, Program, Source, Stage};
@@ -110,9 +110,13 @@ fn stores(layout: &Layout, p: &Program) -> (TokenStream, TokenStream) {
 
 /// `place = value;`, and the mirrored place too for the Hessian.
 fn store(place: Place, v: &TokenStream) -> TokenStream {
-    let row = |r: crate::condense::Row| {
-        let (base, stage) = (index(r.base), r.stage);
-        quote!(#base + #stage)
+    let row = |r: crate::condense::Row| match r.stage {
+        Stage::At(k) => index(r.base + k).into_token_stream(),
+        Stage::Loop if r.base == 0 => quote!(k),
+        Stage::Loop => {
+            let base = index(r.base);
+            quote!(#base + k)
+        }
     };
     match place {
         Place::Hessian(a, b) => {
@@ -132,10 +136,22 @@ fn store(place: Place, v: &TokenStream) -> TokenStream {
             let r = row(r);
             quote!(self.offset[#r] = #v;)
         }
-        Place::HessianSum(a, b) => quote!(self.hsum[#a][#b] = #v;),
-        Place::GradientSum(a) => quote!(self.gsum[#a] = #v;),
-        Place::Sensitivity(i, c) => quote!(self.sens[#i][#c] = #v;),
-        Place::Curvature(i, e) => quote!(self.curv[#i][#e] = #v;),
+        Place::HessianSum(a, b) => {
+            let (a, b) = (index(a), index(b));
+            quote!(self.hsum[#a][#b] = #v;)
+        }
+        Place::GradientSum(a) => {
+            let a = index(a);
+            quote!(self.gsum[#a] = #v;)
+        }
+        Place::Sensitivity(i, c) => {
+            let (i, c) = (index(i), index(c));
+            quote!(self.sens[#i][#c] = #v;)
+        }
+        Place::Curvature(i, e) => {
+            let (i, e) = (index(i), index(e));
+            quote!(self.curv[#i][#e] = #v;)
+        }
     }
 }
 
