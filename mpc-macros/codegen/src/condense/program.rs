@@ -310,23 +310,7 @@ fn qp_stores(
     rows: &[(Stage, Vec<SoftRow>)],
     with_h: bool,
 ) -> Vec<Store> {
-    let mut stores = Vec::new();
-    if with_h {
-        for a in 0..layout.nuc {
-            for b in 0..=a {
-                stores.push(Store {
-                    id: run.h[lower_index(a, b)],
-                    place: Place::Hessian(a, b),
-                });
-            }
-        }
-    }
-    for (a, id) in run.g.iter().enumerate() {
-        stores.push(Store {
-            id: *id,
-            place: Place::Gradient(a),
-        });
-    }
+    let mut stores = sum_stores(layout, run, with_h, (Place::Hessian, Place::Gradient));
     stores.extend(row_stores(layout, rows, with_h));
     stores
 }
@@ -357,15 +341,21 @@ fn row_stores(layout: &Layout, rows: &[(Stage, Vec<SoftRow>)], coeffs: bool) -> 
     stores
 }
 
-/// Stores of the running sums of a loop: the Hessian's (with `with_h`) and the gradient's.
-fn sum_stores(layout: &Layout, run: &Running, with_h: bool) -> Vec<Store> {
+/// Stores of the sums: the Hessian's lower triangle (with `with_h`) and the gradient, at
+/// their places (the QP's, or a loop's running sums).
+fn sum_stores(
+    layout: &Layout,
+    run: &Running,
+    with_h: bool,
+    (hessian, gradient): (fn(usize, usize) -> Place, fn(usize) -> Place),
+) -> Vec<Store> {
     let mut stores = Vec::new();
     if with_h {
         for a in 0..layout.nuc {
             for b in 0..=a {
                 stores.push(Store {
                     id: run.h[lower_index(a, b)],
-                    place: Place::HessianSum(a, b),
+                    place: hessian(a, b),
                 });
             }
         }
@@ -373,11 +363,15 @@ fn sum_stores(layout: &Layout, run: &Running, with_h: bool) -> Vec<Store> {
     for (a, id) in run.g.iter().enumerate() {
         stores.push(Store {
             id: *id,
-            place: Place::GradientSum(a),
+            place: gradient(a),
         });
     }
     stores
 }
+
+/// The places of a loop's running sums.
+const RUNNING_SUMS: (fn(usize, usize) -> Place, fn(usize) -> Place) =
+    (Place::HessianSum, Place::GradientSum);
 
 /// All stages chained in one program.
 fn unrolled(layout: &Layout, f: &ModelFunctions) -> Program {
@@ -404,7 +398,7 @@ fn unrolled(layout: &Layout, f: &ModelFunctions) -> Program {
 fn loop_start(layout: &Layout, qp_mode: bool) -> Program {
     let mut g = Builder::new(layout);
     let run = g.start();
-    let stores = sum_stores(layout, &run, !qp_mode);
+    let stores = sum_stores(layout, &run, !qp_mode, RUNNING_SUMS);
     g.program(stores)
 }
 
@@ -454,7 +448,7 @@ fn loop_body(layout: &Layout, f: &ModelFunctions, qp_mode: bool, terminal: bool)
             place: Place::Curvature(x / pairs, x % pairs),
         });
     }
-    stores.extend(sum_stores(layout, &next, !qp_mode));
+    stores.extend(sum_stores(layout, &next, !qp_mode, RUNNING_SUMS));
     stores.extend(row_stores(layout, &[(Stage::Loop, rows)], !qp_mode));
     g.program(stores)
 }

@@ -258,17 +258,11 @@ impl KernelCode<'_> {
         }
         let (stage, moves) = (&self.costs.stage, &self.costs.moves);
         let terminal = Costs::at_terminal(&self.costs.terminal, np);
+        let prologue = pass_prologue();
         quote! {
             #[inline(always)]
             fn linearize(&mut self, moves: &#moves_ty, #args) -> Result<T, ::mpc_runtime::mpc::SolveError> {
-                let finite = |v: &[T]| v.iter().fold(true, |ok, x| ok & #real::is_finite(*x));
-                let p = params.scalars();
-                let uref = reference.input.to_array();
-                let uprev = reference.previous_input.to_array();
-                let mut cost = #zero;
-                // Checked as the values are made (the state, by `check`).
-                let mut finite_model = true;
-                self.xbar[0] = state.to_array();
+                #prologue
                 for k in 0..#np {
                     let u = moves[k.min(#last)];
                     #simulate
@@ -475,15 +469,10 @@ impl KernelCode<'_> {
         );
         let terminal = Costs::at_terminal(&costs.terminal, np);
         let terminal_derivative = Costs::at_terminal(&costs.terminal_derivative, np);
+        let prologue = pass_prologue();
         quote! {
             fn value_and_gradient(&mut self, moves: &#moves_ty, #args) -> Result<(T, #moves_ty), ::mpc_runtime::mpc::SolveError> {
-                let finite = |v: &[T]| v.iter().fold(true, |ok, x| ok & #real::is_finite(*x));
-                let p = params.scalars();
-                let uref = reference.input.to_array();
-                let uprev = reference.previous_input.to_array();
-                let mut cost = #zero;
-                let mut finite_model = true;
-                self.xbar[0] = state.to_array();
+                #prologue
                 for k in 0..#np {
                     let (next, jac) = #name::linearize(&self.xbar[k], &moves[k.min(#last)], &p);
                     self.jac[k] = jac;
@@ -585,6 +574,22 @@ impl KernelCode<'_> {
                 (cost, states)
             }
         }
+    }
+}
+
+/// What a pass along the horizon starts with: the finiteness test, the run-time values, the
+/// cost's accumulator, the model's finiteness (the values are checked as they are made; the
+/// state, by `check`), and the state as the first point of the trajectory.
+fn pass_prologue() -> TokenStream {
+    let real = quote!(::mpc_runtime::Real);
+    quote! {
+        let finite = |v: &[T]| v.iter().fold(true, |ok, x| ok & #real::is_finite(*x));
+        let p = params.scalars();
+        let uref = reference.input.to_array();
+        let uprev = reference.previous_input.to_array();
+        let mut cost = <T as #real>::ZERO;
+        let mut finite_model = true;
+        self.xbar[0] = state.to_array();
     }
 }
 
