@@ -347,7 +347,7 @@ fn sum_stores(
     layout: &Layout,
     run: &Running,
     with_h: bool,
-    (hessian, gradient): (fn(usize, usize) -> Place, fn(usize) -> Place),
+    (hessian, gradient): SumPlaces,
 ) -> Vec<Store> {
     let mut stores = Vec::new();
     if with_h {
@@ -369,9 +369,11 @@ fn sum_stores(
     stores
 }
 
+/// Where the sums go: the Hessian's entry `(a, b)`, the gradient's entry `a`.
+type SumPlaces = (fn(usize, usize) -> Place, fn(usize) -> Place);
+
 /// The places of a loop's running sums.
-const RUNNING_SUMS: (fn(usize, usize) -> Place, fn(usize) -> Place) =
-    (Place::HessianSum, Place::GradientSum);
+const RUNNING_SUMS: SumPlaces = (Place::HessianSum, Place::GradientSum);
 
 /// All stages chained in one program.
 fn unrolled(layout: &Layout, f: &ModelFunctions) -> Program {
