@@ -60,8 +60,9 @@ pub struct Record {
     pub solve_time: [f64; 2],
     /// Whether the re-planner converged.
     pub replanner_converged: bool,
-    /// Whether the tracker's QP was solved (else it stopped at its iteration cap).
-    pub tracker_converged: bool,
+    /// Whether the tracker's QP was solved (else it stopped at its iteration cap): its one
+    /// real-time iteration was made in full.
+    pub tracker_solved: bool,
     /// How far the tracker's raw QP thrusts lay outside [-3, 3] N (its `bound_projection`).
     pub bound_projection: f64,
     /// Where the re-planner's and the tracker's outputs came from.
@@ -232,6 +233,13 @@ pub fn crab(path_heading: f64, speed: f64, current: [f64; 2]) -> (f64, f64) {
 /// A capped solve whose scaled KKT residual exceeds this is not trusted.
 pub const TRUSTED_RESIDUAL: f64 = 1e-3;
 
+/// Whether a layer's solve is trusted: it ended as its mode intends (`done`: the
+/// re-planner's SQP `Converged`, the tracker's real-time iteration `OneIteration`, its QP
+/// solved), or its scaled KKT residual is at most [`TRUSTED_RESIDUAL`].
+fn trusted(status: Status, kkt_residual: f64, done: Status) -> bool {
+    status == done || kkt_residual <= TRUSTED_RESIDUAL
+}
+
 impl TwoLayer {
     /// Both controllers fresh, the start point at the path's beginning.
     pub fn new() -> Self {
@@ -362,11 +370,8 @@ impl TwoLayer {
         self.last_replan = None;
         let planned = match &scenario.planner {
             Planner::Mpc => match self.replan(scenario, state, s0) {
-                Ok((rollout, step)) => {
-                    let trusted =
-                        step.status == Status::Converged || step.kkt_residual <= TRUSTED_RESIDUAL;
-                    trusted.then_some((rollout, step.iterations, step.status == Status::Converged))
-                }
+                Ok((rollout, step)) => trusted(step.status, step.kkt_residual, Status::Converged)
+                    .then_some((rollout, step.iterations, step.status == Status::Converged)),
                 Err(SolveError::Dimensions) => return Err(SolveError::Dimensions),
                 Err(_) => None,
             },
@@ -403,10 +408,10 @@ impl TwoLayer {
             .solve(&tracker_state, &tracker_reference, &tracker_params);
         let track_time = clock.elapsed().as_secs_f64();
         self.last_track = None;
-        let trusted = solved.ok().filter(|step| {
-            step.status == Status::Converged || step.kkt_residual <= TRUSTED_RESIDUAL
-        });
-        let (thrust, qp_iterations, tracker_converged, bound_projection, tracker_source) =
+        let trusted = solved
+            .ok()
+            .filter(|step| trusted(step.status, step.kkt_residual, Status::OneIteration));
+        let (thrust, qp_iterations, tracker_solved, bound_projection, tracker_source) =
             match trusted {
                 Some(step) => {
                     self.last_track = Some(Solved {
@@ -420,7 +425,7 @@ impl TwoLayer {
                     (
                         step.input.to_array(),
                         step.qp_iterations,
-                        step.status == Status::Converged,
+                        step.status == Status::OneIteration,
                         step.bound_projection,
                         Source::Solved,
                     )
@@ -445,7 +450,7 @@ impl TwoLayer {
             iterations: [replanner_iterations, qp_iterations],
             solve_time: [replan_time, track_time],
             replanner_converged,
-            tracker_converged,
+            tracker_solved,
             bound_projection,
             sources: [replanner_source, tracker_source],
         })

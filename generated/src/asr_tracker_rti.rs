@@ -3971,6 +3971,55 @@ const _: () = {
                 })),
             ))
         }
+        fn move_terms_gradient(
+            moves: &[[T; 4usize]; 2usize],
+            reference: &AsrTrackerRtiReference<T>,
+        ) -> [[T; 4usize]; 2usize] {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 8usize];
+            for j in 0..2usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 4usize + 0usize]
+                    += T::constant(0.02) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 4usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..2usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 4usize + 1usize]
+                    += T::constant(0.02) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.0) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 4usize + 1usize]
+                        -= T::constant(0.0) * (moves[j][1usize] - previous);
+                }
+            }
+            for j in 0..2usize {
+                let previous = if j == 0 { uprev[2usize] } else { moves[j - 1][2usize] };
+                grad[j * 4usize + 2usize]
+                    += T::constant(0.02) * (moves[j][2usize] - uref[2usize])
+                        + T::constant(0.0) * (moves[j][2usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 4usize + 2usize]
+                        -= T::constant(0.0) * (moves[j][2usize] - previous);
+                }
+            }
+            for j in 0..2usize {
+                let previous = if j == 0 { uprev[3usize] } else { moves[j - 1][3usize] };
+                grad[j * 4usize + 3usize]
+                    += T::constant(0.02) * (moves[j][3usize] - uref[3usize])
+                        + T::constant(0.0) * (moves[j][3usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 4usize + 3usize]
+                        -= T::constant(0.0) * (moves[j][3usize] - previous);
+                }
+            }
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 4usize + i]))
+        }
         #[inline(always)]
         fn predict(
             moves: &[[T; 4usize]; 2usize],
@@ -4165,7 +4214,20 @@ const _: () = {
             flat.copy_from_slice(grad.as_flattened());
             Ok(flat)
         }
-        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        /// The scaled KKT residual of the last answer's moves with its QP's multipliers
+        /// (the step's `kkt_residual` is that of the point the solve last linearised
+        /// at, which a one-QP solve does not move to): one linearisation and condensing
+        /// ([`Self::GENERATED_OPERATIONS`]). Changes the linearisation, not the moves or
+        /// the warm start.
+        pub fn answer_residual(
+            &mut self,
+            state: &AsrTrackerRtiState<T>,
+            reference: &AsrTrackerRtiReference<T>,
+            params: &AsrTrackerRtiParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            self.solver.answer_residual(state, reference, params)
+        }
+        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &AsrTrackerRtiState<T>,

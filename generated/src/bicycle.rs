@@ -2025,6 +2025,35 @@ const _: () = {
                 })),
             ))
         }
+        fn move_terms_gradient(
+            moves: &[[T; 2usize]; 3usize],
+            reference: &BicycleReference<T>,
+        ) -> [[T; 2usize]; 3usize] {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 2usize + 0usize]
+                    += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.2) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.2) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 2usize + 1usize]
+                    += T::constant(1.0) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.2) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.2) * (moves[j][1usize] - previous);
+                }
+            }
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i]))
+        }
         #[inline(always)]
         fn predict(
             moves: &[[T; 2usize]; 3usize],
@@ -2191,7 +2220,20 @@ const _: () = {
             flat.copy_from_slice(grad.as_flattened());
             Ok(flat)
         }
-        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer (one real-time iteration). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        /// The scaled KKT residual of the last answer's moves with its QP's multipliers
+        /// (the step's `kkt_residual` is that of the point the solve last linearised
+        /// at, which a one-QP solve does not move to): one linearisation and condensing
+        /// ([`Self::GENERATED_OPERATIONS`]). Changes the linearisation, not the moves or
+        /// the warm start.
+        pub fn answer_residual(
+            &mut self,
+            state: &BicycleState<T>,
+            reference: &BicycleReference<T>,
+            params: &BicycleParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            self.solver.answer_residual(state, reference, params)
+        }
+        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &BicycleState<T>,

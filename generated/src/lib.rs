@@ -11,6 +11,8 @@
 //! - [`obstacle_unicycle`]: nonlinear, obstacle penalties over a run-time array, mode `sqp`;
 //! - [`soft_circle`]: a soft nonlinear constraint (a bounded output), mode `sqp`;
 //! - [`bicycle`]: a nonlinear tracker, mode `rti`;
+//! - [`cstr`]: do-mpc's stirred tank reactor in physical units (gradients of order 1e-3),
+//!   mode `sqp` at `tol = 1e-12`;
 //! - the ASR's controllers and the other vehicles (`asr-models`, `mpc-vehicles`), whose
 //!   spec files live in their crates.
 #![no_std]
@@ -24,6 +26,8 @@ pub mod asr_tracker;
 pub mod asr_tracker_rti;
 #[rustfmt::skip]
 pub mod bicycle;
+#[rustfmt::skip]
+pub mod cstr;
 #[rustfmt::skip]
 pub mod diff_drive;
 #[rustfmt::skip]

@@ -981,6 +981,25 @@ const _: () = {
                 })),
             ))
         }
+        fn move_terms_gradient(
+            moves: &[[T; 1usize]; 3usize],
+            reference: &MassSpringReference<T>,
+        ) -> [[T; 1usize]; 3usize] {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 1usize + 0usize]
+                    += T::constant(0.1) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.02) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 1usize + 0usize]
+                        -= T::constant(0.02) * (moves[j][0usize] - previous);
+                }
+            }
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 1usize + i]))
+        }
         #[inline(always)]
         fn predict(
             moves: &[[T; 1usize]; 3usize],
@@ -1164,7 +1183,20 @@ const _: () = {
             flat.copy_from_slice(grad.as_flattened());
             Ok(flat)
         }
-        ///Solves one step: solves the QP of the linear model exactly. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        /// The scaled KKT residual of the last answer's moves with its QP's multipliers
+        /// (the step's `kkt_residual` is that of the point the solve last linearised
+        /// at, which a one-QP solve does not move to): one linearisation and condensing
+        /// ([`Self::GENERATED_OPERATIONS`]). Changes the linearisation, not the moves or
+        /// the warm start.
+        pub fn answer_residual(
+            &mut self,
+            state: &MassSpringState<T>,
+            reference: &MassSpringReference<T>,
+            params: &MassSpringParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            self.solver.answer_residual(state, reference, params)
+        }
+        ///Solves one step: solves the QP of the linear model, which is the problem (status `Converged`). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &MassSpringState<T>,
@@ -1172,12 +1204,7 @@ const _: () = {
             params: &MassSpringParams<T>,
         ) -> Result<MassSpringStep<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
-                .solve_once(
-                    ::mpc_runtime::mpc::WarmStart::Shift,
-                    state,
-                    reference,
-                    params,
-                )
+                .solve_exact(state, reference, params)
                 .map(::mpc_runtime::__private::step)
         }
     }

@@ -1912,6 +1912,35 @@ const _: () = {
                 })),
             ))
         }
+        fn move_terms_gradient(
+            moves: &[[T; 2usize]; 3usize],
+            reference: &ObstacleUnicycleReference<T>,
+        ) -> [[T; 2usize]; 3usize] {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 2usize + 0usize]
+                    += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.1) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.1) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 2usize + 1usize]
+                    += T::constant(0.2) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.1) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.1) * (moves[j][1usize] - previous);
+                }
+            }
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i]))
+        }
         #[inline(always)]
         fn predict(
             moves: &[[T; 2usize]; 3usize],
@@ -2080,7 +2109,20 @@ const _: () = {
             flat.copy_from_slice(grad.as_flattened());
             Ok(flat)
         }
-        ///Solves one step: runs up to 200 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        /// The scaled KKT residual of the last answer's moves with its QP's multipliers
+        /// (the step's `kkt_residual` is that of the point the solve last linearised
+        /// at, which a one-QP solve does not move to): one linearisation and condensing
+        /// ([`Self::GENERATED_OPERATIONS`]). Changes the linearisation, not the moves or
+        /// the warm start.
+        pub fn answer_residual(
+            &mut self,
+            state: &ObstacleUnicycleState<T>,
+            reference: &ObstacleUnicycleReference<T>,
+            params: &ObstacleUnicycleParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            self.solver.answer_residual(state, reference, params)
+        }
+        ///Solves one step: runs up to 200 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &ObstacleUnicycleState<T>,
@@ -3981,6 +4023,35 @@ const _: () = {
                 })),
             ))
         }
+        fn move_terms_gradient(
+            moves: &[[T; 2usize]; 3usize],
+            reference: &ObstacleUnicycleExactReference<T>,
+        ) -> [[T; 2usize]; 3usize] {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 2usize + 0usize]
+                    += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.1) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.1) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 2usize + 1usize]
+                    += T::constant(0.2) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.1) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.1) * (moves[j][1usize] - previous);
+                }
+            }
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i]))
+        }
         #[inline(always)]
         fn predict(
             moves: &[[T; 2usize]; 3usize],
@@ -4161,7 +4232,20 @@ const _: () = {
             flat.copy_from_slice(grad.as_flattened());
             Ok(flat)
         }
-        ///Solves one step: runs up to 200 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (the exact Hessian of the objective in the moves, the model's curvature carried by second-order sensitivities, its eigenvalues floored so the QP stays convex), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance. The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        /// The scaled KKT residual of the last answer's moves with its QP's multipliers
+        /// (the step's `kkt_residual` is that of the point the solve last linearised
+        /// at, which a one-QP solve does not move to): one linearisation and condensing
+        /// ([`Self::GENERATED_OPERATIONS`]). Changes the linearisation, not the moves or
+        /// the warm start.
+        pub fn answer_residual(
+            &mut self,
+            state: &ObstacleUnicycleExactState<T>,
+            reference: &ObstacleUnicycleExactReference<T>,
+            params: &ObstacleUnicycleExactParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            self.solver.answer_residual(state, reference, params)
+        }
+        ///Solves one step: runs up to 200 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (the exact Hessian of the objective in the moves, the model's curvature carried by second-order sensitivities, its eigenvalues floored so the QP stays convex), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves. The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &ObstacleUnicycleExactState<T>,

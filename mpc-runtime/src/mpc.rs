@@ -28,14 +28,28 @@ use crate::qp::QpStatus;
 /// stays exact, and positive, so the QP Hessian stays positive definite.
 pub const SOFT_L2_PER_L1: f64 = 1e-2;
 
-/// How a solve that returned a usable answer ended.
+/// How a solve that returned a usable answer ended: no more than what happened.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum Status {
-    /// The QP was solved to its tolerance.
+    /// The answer met the stopping test: for `sqp`, the scaled KKT residual at the answer is
+    /// at most `tol` (or the QP's step from it vanished to `tol`); for `qp`, the QP of the
+    /// linear model, which is the problem, was solved to its tolerance.
     Converged,
-    /// The QP solver stopped at its iteration cap: the moves satisfy the hard input bounds,
-    /// increment rows may be violated by up to the step's `max_row_violation`.
+    /// One QP was solved and its answer taken whole (modes `ltv` and `rti`): one iteration
+    /// towards the optimum, not tested for it. The step's `kkt_residual` is the residual of
+    /// the linearisation point, which comes free; the controller's `answer_residual` gives
+    /// the answer's, at the cost of a linearisation.
+    OneIteration,
+    /// The SQP solved its `max_iter` QPs without meeting the stopping test; the answer is its
+    /// last iterate, `kkt_residual` its residual.
     MaxIterations,
+    /// An SQP iteration after the first could not solve its QP (see [`SolveError`] for why a
+    /// QP fails); the answer is the last iterate, `kkt_residual` its residual.
+    QpFailed,
+    /// The (one) QP stopped at its own iteration cap: the moves satisfy the hard input
+    /// bounds, increment rows may be violated by up to the step's `max_row_violation`.
+    QpMaxIterations,
 }
 
 /// Which argument of `solve` was unusable.

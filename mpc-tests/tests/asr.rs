@@ -146,11 +146,7 @@ fn scenarios_a_and_b_reach_the_end_without_touching() {
             .iter()
             .filter(|r| r.replanner_converged)
             .count();
-        let tracked = result
-            .records
-            .iter()
-            .filter(|r| r.tracker_converged)
-            .count();
+        let tracked = result.records.iter().filter(|r| r.tracker_solved).count();
         let qp_max = result
             .records
             .iter()
@@ -251,7 +247,7 @@ fn summary_metrics_count_what_they_say() {
         iterations: [3, 5],
         solve_time: [1e-5, 2e-4],
         replanner_converged: true,
-        tracker_converged: true,
+        tracker_solved: true,
         bound_projection: 0.0,
         sources: Default::default(),
     };

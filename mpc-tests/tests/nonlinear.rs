@@ -6,6 +6,7 @@
 use std::cell::RefCell;
 
 use mpc_generated::bicycle::*;
+use mpc_generated::cstr::*;
 use mpc_generated::obstacle_unicycle::*;
 use mpc_generated::soft_circle::*;
 use mpc_runtime::mpc::{Controller, Model, Status};
@@ -190,7 +191,7 @@ pub(crate) fn sqp_agree<M: Model + Controller<f64>>(
     }
     let t = tally.into_inner();
     eprintln!(
-        "{}: {} cases, active in {}, converged {} (at the cap {}, worst witness KKT there {:.1e}), SQP iterations mean {:.1} max {}, worst witness KKT {:.1e}, warm-start drift {:.1e}, flat valleys {}, other local minima {}",
+        "{}: {} cases, active in {}, converged {} (at the cap {}, worst witness KKT there {:.1e}), SQP iterations mean {:.3} max {}, worst witness KKT {:.1e}, warm-start drift {:.1e}, flat valleys {}, other local minima {}",
         d.name,
         t.cases,
         t.active,
@@ -657,4 +658,64 @@ fn exact_hessians_are_the_objectives() {
         "too few answers compared"
     );
     assert!(worst <= 1e-5, "the exact Hessian is off by {worst:e}");
+}
+
+/// do-mpc's CSTR in physical units, where every gradient of the cost is of order 1e-3: a
+/// closed loop from do-mpc's initial state, the controller's own model as the plant. Every
+/// step's objective is at most 1e-6 relative above the witness's SQP, ten iterations from the
+/// generated answer (a local optimum must not move) and to `1e-12` from the generated start,
+/// whether it says `Converged` or stopped at its 100 iterations (Gauss-Newton converges
+/// linearly here, and `tol = 1e-12` is near rounding).
+#[test]
+fn cstr_converges_where_its_gradients_are_small() {
+    let mut c = Box::new(Cstr::new());
+    let (mut x, mut previous) = ([0.8, 0.5, 134.14, 130.0], [0.0, 0.0]);
+    let (mut worst, mut iterations) = (0.0f64, 0);
+    let (mut converged, mut worst_capped) = (0, 0.0f64);
+    let mut witness_iterations = 0;
+    const STEPS: usize = 16;
+    for k in 0..STEPS {
+        let case = Case {
+            state: x.to_vec(),
+            track: vec![vec![0.6]; Cstr::HORIZON],
+            input_reference: vec![0.0; 2],
+            previous_input: previous.to_vec(),
+            params: vec![],
+            start_moves: c
+                .start_moves()
+                .iter()
+                .map(|m| m.to_array().to_vec())
+                .collect(),
+            arrays: vec![],
+        };
+        let (z, outcome) = solve_outcome(&mut *c, &case).expect("the CSTR solves");
+        match outcome.status {
+            Status::Converged => converged += 1,
+            Status::MaxIterations => worst_capped = worst_capped.max(outcome.kkt_residual),
+            other => panic!("step {k}: {other:?}"),
+        }
+        iterations += outcome.iterations;
+        let data = case.data();
+        let moves: Vec<Vec<f64>> = z[..2 * Cstr::MOVES].chunks(2).map(|m| m.to_vec()).collect();
+        let from_answer = sqp::<Cstr>(&data, &moves, 10, 1e-15);
+        let from_start = sqp::<Cstr>(&data, &data.start_moves, 40, 1e-12);
+        let best = from_answer.objective.min(from_start.objective);
+        witness_iterations += from_answer.iterations + from_start.iterations;
+        let gap = (outcome.objective - best) / best;
+        assert!(
+            gap <= 1e-6,
+            "step {k}: objective {:e} against the witness's {best:e} ({gap:e} relative)",
+            outcome.objective
+        );
+        worst = worst.max(gap);
+        let u = [z[0], z[1]];
+        x = Cstr::step(&x, &u, &[]);
+        previous = u;
+    }
+    eprintln!(
+        "CSTR: {STEPS} steps, {converged} converged (the others at the cap, KKT at most {worst_capped:.1e}), SQP iterations mean {:.1} (the witness's {witness_iterations} in all), worst objective gap to the witness {worst:.1e} relative, c_b = {:.4} at the end",
+        iterations as f64 / STEPS as f64,
+        x[1]
+    );
+    assert!(converged >= STEPS / 2, "{converged} of {STEPS} converged");
 }

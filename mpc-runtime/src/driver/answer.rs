@@ -24,8 +24,8 @@ pub(crate) struct Run<T> {
     pub max_row_violation: T,
     /// The scaled KKT residual.
     pub kkt: T,
-    /// Whether the stopping test held (the QP's own, for one QP).
-    pub converged: bool,
+    /// How the run ended.
+    pub status: Status,
 }
 
 impl<T: Real> Run<T> {
@@ -40,7 +40,7 @@ impl<T: Real> Run<T> {
             step_length: T::ONE,
             max_row_violation: T::ZERO,
             kkt: T::INFINITY,
-            converged: false,
+            status: Status::MaxIterations,
         }
     }
 }
@@ -152,11 +152,7 @@ where
             qp_iterations: run.qp_iterations,
             kkt_residual: run.kkt,
             step_length: run.step_length,
-            status: if run.converged {
-                Status::Converged
-            } else {
-                Status::MaxIterations
-            },
+            status: run.status,
             max_row_violation: run.max_row_violation,
             bound_projection,
             operations: run.operations + run.qp_operations,

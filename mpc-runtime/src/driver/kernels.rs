@@ -96,6 +96,11 @@ pub trait Kernels<T: Real, const NU: usize, const NC: usize, const N: usize, con
         params: &Self::Params,
     ) -> Result<(T, [[T; NU]; NC]), SolveError>;
 
+    /// The gradient of the move terms alone (the input and increment weights) at `moves`:
+    /// the stopping test sets it against the stage terms' (see the driver's
+    /// `kkt_residual_with`).
+    fn move_terms_gradient(moves: &[[T; NU]; NC], reference: &Self::Reference) -> [[T; NU]; NC];
+
     /// The objective of `moves` and the states it simulated.
     fn predict(
         moves: &[[T; NU]; NC],

@@ -23,6 +23,11 @@ use crate::qp::QpProblem;
 use crate::real::Real;
 use answer::Run;
 
+/// The scale below which the stopping test's stationarity is absolute (`tol` times this):
+/// where every term's gradient is smaller, the point is at or next to a trivial optimum (the
+/// reference met with zero moves), and a relative test would divide rounding by rounding.
+pub const STATIONARITY_FLOOR: f64 = 1e-6;
+
 /// A controller's solver: its kernels `K`, the condensed QP and its solver `Q`, the moves
 /// and the QP's last answer. It lives inside the controller, so a solve allocates nothing.
 #[derive(Clone, Debug)]
@@ -177,40 +182,95 @@ where
 
     /// The scaled KKT residual of the current linearisation's point `z` with the QP's last
     /// multipliers (convention `Hz + g + y_b + A'y_r = 0`).
-    fn kkt_residual(&self, z: &[T; N]) -> T {
+    fn kkt_residual(&self, z: &[T; N], reference: &K::Reference) -> T {
         let hz = self.qp.hessian_times(z);
         let grad: [T; N] = core::array::from_fn(|i| hz[i] + self.qp.g[i]);
-        self.kkt_residual_with(&grad, z)
+        self.kkt_residual_with(&grad, &hz, z, reference)
     }
 
     /// The scaled KKT residual at `z` given the objective's gradient `grad` there:
-    /// stationarity and complementarity over `max(1, |grad|)`, and the violation of the
-    /// bounds and the increment rows (the soft rows hold by the slacks' choice). The QP
-    /// models the objective exactly to first order, so this is the problem's own residual.
-    fn kkt_residual_with(&self, grad: &[T; N], z: &[T; N]) -> T {
+    /// stationarity and complementarity relative to what does not vanish at an optimum, and
+    /// the violation of the bounds and the increment rows (the soft rows hold by the slacks'
+    /// choice). The QP models the objective exactly to first order, so this is the problem's
+    /// own residual.
+    ///
+    /// In the moves, the scale is the largest of the gradients of the cost's two parts, the
+    /// stage terms (tracking, terminal, soft bounds, penalties) and the move terms (input and
+    /// increment weights), which balance at an unconstrained optimum; of the constraints'
+    /// force `y_b + A'y_r`, which balances the gradient at a constrained one; and of the
+    /// curvature's share `H z` (`hz`), the size of the QP's model of the gradient, `H z + g`,
+    /// whose rounding the residual carries (it is all that remains where every term
+    /// vanishes at the optimum, a zero-residual problem). The slacks (whose gradient is at
+    /// least their weight) have a scale of their own, so that a heavy soft bound does not
+    /// loosen the test in the moves. Neither scale is below [`STATIONARITY_FLOOR`]. A scale
+    /// of one, the test before, made a problem whose gradients are all small stop far from
+    /// its optimum.
+    fn kkt_residual_with(
+        &self,
+        grad: &[T; N],
+        hz: &[T; N],
+        z: &[T; N],
+        reference: &K::Reference,
+    ) -> T {
         let (y_bounds, y_rows) = (&self.y_bounds, &self.y_rows);
-        let mut grad_norm = T::ONE;
-        let mut stat = T::ZERO;
-        let mut compl = T::ZERO;
+        let mut force: [T; N] = *y_bounds;
+        self.qp.add_rows_transpose_times(y_rows, &mut force);
+        let moves: [[T; NU]; NC] =
+            core::array::from_fn(|j| core::array::from_fn(|i| z[j * NU + i]));
+        let move_terms = K::move_terms_gradient(&moves, reference);
+        let move_terms = move_terms.as_flattened();
+        // Per block (the moves, the slacks): the scale, and the stationarity and
+        // complementarity found.
+        let floor = T::from_f64(STATIONARITY_FLOOR);
+        let (mut scale, mut dual) = ([floor; 2], [T::ZERO; 2]);
         let mut primal = T::ZERO;
-        let mut residual: [T; N] = core::array::from_fn(|i| grad[i] + y_bounds[i]);
-        self.qp.add_rows_transpose_times(y_rows, &mut residual);
         for i in 0..N {
-            grad_norm = grad_norm.max(grad[i].abs());
-            stat = stat.max(residual[i].abs());
+            let (block, moved) = if i < NUC {
+                (0, move_terms[i])
+            } else {
+                (1, T::ZERO)
+            };
+            scale[block] = scale[block]
+                .max((grad[i] - moved).abs())
+                .max(moved.abs())
+                .max(force[i].abs())
+                .max(hz[i].abs());
             let (lb, ub, y) = (self.qp.lb[i], self.qp.ub[i], y_bounds[i]);
-            compl = compl.max(complementarity(y, z[i], lb, ub));
+            dual[block] = dual[block]
+                .max((grad[i] + force[i]).abs())
+                .max(complementarity(y, z[i], lb, ub));
             primal = primal.max((lb - z[i]).max(z[i] - ub));
         }
         let values = self.qp.rows_times(z);
         for r in 0..M {
             let (lo, hi, v) = (self.qp.lba[r], self.qp.uba[r], values[r]);
-            compl = compl.max(complementarity(y_rows[r], v, lo, hi));
+            // The soft rows (first) belong to the slacks' block, the increment rows to the
+            // moves'.
+            let block = if r < N - NUC { 1 } else { 0 };
+            dual[block] = dual[block].max(complementarity(y_rows[r], v, lo, hi));
             if r >= N - NUC {
                 primal = primal.max((lo - v).max(v - hi));
             }
         }
-        (stat.max(compl) / grad_norm).max(primal)
+        let one = T::ONE;
+        (dual[0] / scale[0].min(one))
+            .max(dual[1] / scale[1].min(one))
+            .max(primal)
+    }
+
+    /// The scaled KKT residual of the last answer's moves with the last QP's multipliers,
+    /// at the cost of one linearisation and condensing (`GENERATED_OPERATIONS`). Changes
+    /// the linearisation, not the moves or the warm start.
+    pub fn answer_residual(
+        &mut self,
+        state: &K::State,
+        reference: &K::Reference,
+        params: &K::Params,
+    ) -> Result<T, SolveError> {
+        K::check(state, reference, params)?;
+        self.ubar = self.moves;
+        self.linearize_at(state, reference, params)?;
+        Ok(self.kkt_residual(&self.nominal_point(), reference))
     }
 
     /// The start of every solve: the arguments checked, the QP linearised at the moves the

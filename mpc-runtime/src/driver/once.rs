@@ -1,9 +1,10 @@
 //! One QP per call (modes `qp`, `ltv`, `rti`): the model linearised along the warm start,
-//! condensed, and the QP's answer taken whole (one real-time iteration).
+//! condensed, and the QP's answer taken whole: the problem's answer for a linear model, one
+//! real-time iteration for a nonlinear one.
 
 use super::answer::{Answer, AnswerAt};
 use super::{Kernels, QpBackend, Solver};
-use crate::mpc::{SolveError, WarmStart};
+use crate::mpc::{SolveError, Status, WarmStart};
 use crate::qp::QpStatus;
 use crate::real::Real;
 
@@ -14,12 +15,42 @@ where
     K: Kernels<T, NU, NC, N, M>,
     Q: QpBackend<T, N, M>,
 {
-    /// Solves one step with one QP: linearised along the moves the solve starts from
-    /// (exact for a linear model), its answer taken whole; the KKT residual is that of the
-    /// linearisation point. The next start is the answer as `warm_start` takes it. An
-    /// unusable argument or outcome is an `Err` and leaves the solver as it was.
+    /// Solves one step with one QP: linearised along the moves the solve starts from, its
+    /// answer taken whole (one real-time iteration, status `OneIteration`); the KKT residual
+    /// is that of the linearisation point. The next start is the answer as `warm_start`
+    /// takes it. An unusable argument or outcome is an `Err` and leaves the solver as it was.
     pub fn solve_once<const NSL: usize>(
         &mut self,
+        warm_start: WarmStart,
+        state: &K::State,
+        reference: &K::Reference,
+        params: &K::Params,
+    ) -> Result<Answer<T, K::States, NU, NC, NSL>, SolveError> {
+        self.one_qp(Status::OneIteration, warm_start, state, reference, params)
+    }
+
+    /// Solves one step of a linear model, whose QP is the problem: `Converged` when the QP
+    /// is solved to its tolerance. Its start moves shift as the default warm start does (the
+    /// QP does not depend on them).
+    pub fn solve_exact<const NSL: usize>(
+        &mut self,
+        state: &K::State,
+        reference: &K::Reference,
+        params: &K::Params,
+    ) -> Result<Answer<T, K::States, NU, NC, NSL>, SolveError> {
+        self.one_qp(
+            Status::Converged,
+            WarmStart::Shift,
+            state,
+            reference,
+            params,
+        )
+    }
+
+    /// One QP, `solved` the status when it is solved to its tolerance.
+    fn one_qp<const NSL: usize>(
+        &mut self,
+        solved: Status,
         warm_start: WarmStart,
         state: &K::State,
         reference: &K::Reference,
@@ -34,11 +65,15 @@ where
         }
         run.iterations = 1;
         run.max_row_violation = solution.max_row_violation;
-        run.converged = solution.status == QpStatus::Solved;
+        run.status = if solution.status == QpStatus::Solved {
+            solved
+        } else {
+            Status::QpMaxIterations
+        };
         self.z = solution.z;
         self.y_bounds = solution.y_bounds;
         self.y_rows = solution.y_rows;
-        run.kkt = self.kkt_residual(&self.nominal_point());
+        run.kkt = self.kkt_residual(&self.nominal_point(), reference);
         for (c, u) in self.ubar.as_flattened_mut().iter_mut().enumerate() {
             *u = self.z[c];
         }

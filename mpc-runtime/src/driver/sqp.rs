@@ -1,10 +1,11 @@
 //! Sequential quadratic programming in the moves (single shooting): each iteration solves
 //! the QP of the current linearisation and backtracks along its step on the objective
-//! (Armijo), until the scaled KKT residual is below the tolerance.
+//! (Armijo), until the scaled KKT residual is below the tolerance or the QP's step vanishes
+//! (the stopping test, see the driver's `kkt_residual_with`).
 
 use super::answer::{Answer, AnswerAt, Run};
 use super::{Kernels, QpBackend, Solver};
-use crate::mpc::{SolveError, WarmStart};
+use crate::mpc::{SolveError, Status, WarmStart};
 use crate::qp::QpSolution;
 use crate::real::Real;
 
@@ -69,13 +70,14 @@ where
         let mut hessian_reused = false;
         loop {
             if run.iterations > 0 && !hessian_reused {
-                run.kkt = self.kkt_residual(&self.nominal_point());
+                run.kkt = self.kkt_residual(&self.nominal_point(), reference);
                 if run.kkt <= tol {
-                    run.converged = true;
+                    run.status = Status::Converged;
                     break;
                 }
             }
             if run.iterations == settings.max_iter {
+                run.status = Status::MaxIterations;
                 break;
             }
             let solution = *self.backend.solve_qp(&self.qp, self.kernels.factor());
@@ -85,10 +87,17 @@ where
                 if run.iterations == 0 {
                     return self.fail(&set, e);
                 }
+                run.status = Status::QpFailed;
                 break;
             }
             run.iterations += 1;
             let decrease = self.take_qp(&mut run, &solution);
+            if self.step_vanished(tol) {
+                // The QP's answer is its start: the point is stationary to first order.
+                run.kkt = self.kkt_residual(&self.nominal_point(), reference);
+                run.status = Status::Converged;
+                break;
+            }
             // Without soft rows the KKT residual needs only the objective's gradient (the
             // box and the increment rows do not move with the linearisation).
             if N == NUC {
@@ -155,13 +164,8 @@ where
         reference: &K::Reference,
         params: &K::Params,
     ) -> Shortcut {
-        let start = self.ubar.as_flattened();
-        let (mut step_size, mut scale) = (T::ZERO, T::ONE);
-        for c in 0..NUC {
-            step_size = step_size.max((self.z[c] - start[c]).abs());
-            scale = scale.max(start[c].abs());
-        }
-        if step_size > T::from_f64(100.0) * tol.sqrt() * scale {
+        let (step_size, size) = self.step_and_size();
+        if step_size > T::from_f64(100.0) * tol.sqrt() * size.max(T::ONE) {
             return Shortcut::None;
         }
         let trial = self.moves_of_z();
@@ -178,7 +182,8 @@ where
         let flat = grad.as_flattened();
         let grad: [T; N] = core::array::from_fn(|c| if c < NUC { flat[c] } else { T::ZERO });
         let point: [T; N] = core::array::from_fn(|c| if c < NUC { self.z[c] } else { T::ZERO });
-        let r = self.kkt_residual_with(&grad, &point);
+        let hz = self.qp.hessian_times(&point);
+        let r = self.kkt_residual_with(&grad, &hz, &point, reference);
         if r > tol && hessian_reused {
             return Shortcut::None;
         }
@@ -187,10 +192,9 @@ where
         run.step_length = T::ONE;
         run.kkt = r;
         if r <= tol {
-            run.converged = true;
+            run.status = Status::Converged;
             return Shortcut::Converged;
         }
-        let hz = self.qp.hessian_times(&point);
         for c in 0..NUC {
             self.qp.g[c] = grad[c] - hz[c];
         }
@@ -243,6 +247,27 @@ where
                 .map_err(|_| SolveError::ModelNonFinite)?;
         }
         Ok(())
+    }
+
+    /// The step test: the last QP's step in the moves is at most `tol` relative to the
+    /// moves at either end, so the QP's answer is its start. Relative alone: a step of any
+    /// size is large for moves that are all small.
+    fn step_vanished(&self, tol: T) -> bool {
+        let (step, start) = self.step_and_size();
+        let end = (0..NUC).fold(T::ZERO, |m, c| m.max(self.z[c].abs()));
+        step <= tol * start.max(end)
+    }
+
+    /// The last QP's step in the moves and the size of the moves it starts from, entry by
+    /// entry.
+    fn step_and_size(&self) -> (T, T) {
+        let start = self.ubar.as_flattened();
+        let (mut step, mut size) = (T::ZERO, T::ZERO);
+        for c in 0..NUC {
+            step = step.max((self.z[c] - start[c]).abs());
+            size = size.max(start[c].abs());
+        }
+        (step, size)
     }
 
     /// The QP answer's moves.

@@ -118,6 +118,11 @@ impl<const EXACT: bool> Kernels<f64, 1, 2, 2, 0> for Valley<EXACT> {
         Ok((Self::value(*a, u), [[g[0]], [g[1]]]))
     }
 
+    /// `(a - u0)^2` is the move term, the valley's walls the stage term.
+    fn move_terms_gradient(moves: &Moves, a: &f64) -> Moves {
+        [[-2.0 * (a - moves[0][0])], [0.0]]
+    }
+
     fn predict(moves: &Moves, _: &f64, a: &f64, _: &()) -> (f64, [[f64; 2]; 1]) {
         let u = flat(moves);
         (Self::value(*a, u), [u])
@@ -274,8 +279,9 @@ fn one_qp_takes_the_newton_step_of_the_warm_start() {
         "{:?} against {expected:?}",
         r.moves
     );
-    assert_eq!((r.status, r.iterations), (Status::Converged, 1));
-    // The residual is the start's (its gradient is not zero), and the objective the answer's.
+    // One iteration, and the status says so; the residual is the start's (its gradient is
+    // not zero), and the objective the answer's.
+    assert_eq!((r.status, r.iterations), (Status::OneIteration, 1));
     assert!(r.kkt_residual > 1e-3);
     assert_eq!(r.objective, Valley::<false>::value(1.0, flat(&r.moves)));
     assert_eq!(
@@ -283,4 +289,63 @@ fn one_qp_takes_the_newton_step_of_the_warm_start() {
         &[r.moves[1], r.moves[1]],
         "shifted by one move"
     );
+}
+
+#[test]
+fn the_answers_residual_is_measured_on_request() {
+    let mut s = GaussNewton::new(Valley::new());
+    s.set_start([[0.5], [0.0]]);
+    let r = s
+        .solve_once::<0>(WarmStart::Previous, &0.0, &1.0, &())
+        .expect("solves");
+    let at_answer = s.answer_residual(&0.0, &1.0, &()).expect("linearises");
+    // The answer's residual is what a solve that starts there reports for its start (no
+    // bound is active, so the multipliers are zero in both), not the start's.
+    let mut again = s.clone();
+    let there = again
+        .solve_once::<0>(WarmStart::Previous, &0.0, &1.0, &())
+        .expect("solves");
+    assert!(at_answer > 1e-6, "{at_answer:e}");
+    assert!(
+        (at_answer - there.kkt_residual).abs() <= 1e-12 * at_answer,
+        "{at_answer:e} against {:e}",
+        there.kkt_residual
+    );
+    assert!(
+        (at_answer - r.kkt_residual).abs() > 1e-3 * at_answer,
+        "the start's residual"
+    );
+    assert_eq!(s.moves(), &r.moves, "the moves are kept");
+    assert_eq!(
+        s.answer_residual(&f64::NAN, &1.0, &()),
+        Err(SolveError::NonFinite(Argument::State))
+    );
+
+    s.set_start(START);
+    let r = s.solve_sqp::<0>(&SQP, &0.0, &1.0, &()).expect("solves");
+    assert_eq!(r.status, Status::Converged);
+    let at_answer = s.answer_residual(&0.0, &1.0, &()).expect("linearises");
+    assert!(
+        at_answer <= SQP.tol,
+        "a converged answer's residual {at_answer:e}"
+    );
+}
+
+#[test]
+fn a_linear_models_one_qp_is_its_answer() {
+    let mut s = GaussNewton::new(Valley::new());
+    let r = s.solve_exact::<0>(&0.0, &1.0, &()).expect("solves");
+    assert_eq!((r.status, r.iterations), (Status::Converged, 1));
+}
+
+#[test]
+fn small_gradients_are_no_excuse_to_stop_early() {
+    // Near a = 1e-3 every gradient is of order 1e-3 or less: an absolute test at 1e-10
+    // stops where the first move is off by about 5e-11.
+    let a = 1e-3;
+    let mut s = GaussNewton::new(Valley::new());
+    s.set_start([[0.0], [0.0]]);
+    let r = s.solve_sqp::<0>(&SQP, &0.0, &a, &()).expect("solves");
+    assert_eq!(r.status, Status::Converged);
+    assert!(near(&r.moves, [a, a * a], 1e-13), "{:?}", r.moves);
 }

@@ -29,7 +29,10 @@ pub(super) fn controller_methods(
                 state, reference, params,
             )
         },
-        _ => quote!(self.solver.solve_once(#warm_start, state, reference, params)),
+        Mode::Qp => quote!(self.solver.solve_exact(state, reference, params)),
+        Mode::Ltv { .. } | Mode::Rti { .. } => {
+            quote!(self.solver.solve_once(#warm_start, state, reference, params))
+        }
     };
     let docs = Docs::new(model, layout, unroll);
     let (solve_doc, start_doc, set_moves_doc) = (&docs.solve, &docs.start, &docs.set_moves);
@@ -89,6 +92,15 @@ pub(super) fn controller_methods(
                 Ok(flat)
             }
 
+            /// The scaled KKT residual of the last answer's moves with its QP's multipliers
+            /// (the step's `kkt_residual` is that of the point the solve last linearised
+            /// at, which a one-QP solve does not move to): one linearisation and condensing
+            /// ([`Self::GENERATED_OPERATIONS`]). Changes the linearisation, not the moves or
+            /// the warm start.
+            pub fn answer_residual(&mut self, #args) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+                self.solver.answer_residual(state, reference, params)
+            }
+
             #[doc = #solve_doc]
             pub fn solve(&mut self, #args) -> Result<#step<T>, ::mpc_runtime::mpc::SolveError> {
                 #solve_call.map(::mpc_runtime::__private::step)
@@ -134,12 +146,15 @@ impl Docs {
             )
         };
         let how = match model.mode {
-            Mode::Qp => "solves the QP of the linear model exactly".to_string(),
+            Mode::Qp => {
+                "solves the QP of the linear model, which is the problem (status `Converged`)"
+                    .to_string()
+            }
             Mode::Ltv { .. } | Mode::Rti { .. } => format!(
-                "linearises the model along the trajectory simulated under {nominal}, condenses and solves one QP, and takes its answer (one real-time iteration)"
+                "linearises the model along the trajectory simulated under {nominal}, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's)"
             ),
             Mode::Sqp { max_iter, .. } => format!(
-                "runs up to {max_iter} SQP iterations from {nominal}: each linearises along the current moves ({}), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops when the scaled KKT residual is below the tolerance",
+                "runs up to {max_iter} SQP iterations from {nominal}: each linearises along the current moves ({}), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves",
                 if layout.exact_hessian {
                     "the exact Hessian of the objective in the moves, the model's curvature carried by second-order sensitivities, its eigenvalues floored so the QP stays convex"
                 } else {

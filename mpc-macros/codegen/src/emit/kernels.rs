@@ -55,6 +55,7 @@ impl KernelCode<'_> {
             self.bounds(),
             self.increment_limits(),
             self.gradient(),
+            self.move_terms_gradient(),
             self.predict(),
         ];
         let types = quote! {
@@ -524,6 +525,23 @@ impl KernelCode<'_> {
                     return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
                 }
                 Ok((cost, ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * #nu + i]))))
+            }
+        }
+    }
+
+    /// The gradient of the input and increment terms alone, for the stopping test.
+    fn move_terms_gradient(&self) -> TokenStream {
+        let x = self.x;
+        let (reference, moves_ty, nu, nuc) = (&x.reference, x.moves(), x.nu, x.nuc);
+        let gradient = &self.costs.moves_gradient;
+        let zero = quote!(<T as ::mpc_runtime::Real>::ZERO);
+        quote! {
+            fn move_terms_gradient(moves: &#moves_ty, reference: &#reference<T>) -> #moves_ty {
+                let uref = reference.input.to_array();
+                let uprev = reference.previous_input.to_array();
+                let mut grad = [#zero; #nuc];
+                #gradient
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * #nu + i]))
             }
         }
     }
