@@ -4,7 +4,7 @@
 //! naming its line.
 //!
 //! ```toml
-//! name = "zigzag"                      # optional: the file's stem
+//! name = "zigzag"                      # optional: the file's stem (letters, digits, _ - .)
 //! start = [0.0, 0.0, 0.0, 0.15, 0.0]   # x, y, theta, u, r
 //! duration = 120.0                     # optional [s]
 //!
@@ -58,7 +58,7 @@ impl std::error::Error for FileError {}
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct File {
-    name: Option<String>,
+    name: Option<Spanned<String>>,
     start: Spanned<[f64; 5]>,
     duration: Option<Spanned<f64>>,
     path: PathSpec,
@@ -119,6 +119,33 @@ const GRAPH_STEP: f64 = 0.01;
 /// Samples of a parametric path unless the file says otherwise.
 const PARAMETRIC_SAMPLES: usize = 2000;
 
+/// The longest run name: the run's files add a suffix (`_thrust.png`, `-apf`) to it.
+pub const MAX_NAME: usize = 64;
+
+/// A run's name names its files inside the output folder, so it is a plain file name:
+/// ASCII letters, digits, `_`, `-` and `.`, not starting with `.`, at most [`MAX_NAME`]
+/// characters. No path separator, `..`, NUL or absolute path can reach a file name, so
+/// nothing a scenario file says writes outside the output folder.
+pub fn check_name(name: &str) -> Result<(), String> {
+    let plain = |c: char| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.');
+    if name.is_empty() {
+        Err("a name cannot be empty".into())
+    } else if name.len() > MAX_NAME {
+        Err(format!(
+            "a name is at most {MAX_NAME} characters, not {}",
+            name.len()
+        ))
+    } else if let Some(c) = name.chars().find(|c| !plain(*c)) {
+        Err(format!(
+            "{c:?} cannot be in a name: use letters, digits, `_`, `-` and `.`"
+        ))
+    } else if name.starts_with('.') {
+        Err("a name cannot start with `.`".into())
+    } else {
+        Ok(())
+    }
+}
+
 /// Reads a scenario from the text of a TOML file; `stem` names it when the file does not.
 pub fn parse(text: &str, stem: &str) -> Result<Scenario, FileError> {
     let line = |span: Range<usize>| text[..span.start.min(text.len())].matches('\n').count() + 1;
@@ -130,8 +157,25 @@ pub fn parse(text: &str, stem: &str) -> Result<Scenario, FileError> {
         line: e.span().map_or(1, line),
         message: e.message().trim().to_string(),
     })?;
+    let name = match file.name {
+        Some(n) => {
+            let span = n.span();
+            let name = n.into_inner();
+            check_name(&name).map_err(|m| at(span, format!("`name`: {m}")))?;
+            name
+        }
+        None => {
+            check_name(stem).map_err(|m| FileError {
+                line: 1,
+                message: format!(
+                    "the file's stem `{stem}` cannot name the run ({m}): give `name = \"...\"`"
+                ),
+            })?;
+            stem.to_string()
+        }
+    };
     let mut scenario = Scenario {
-        name: file.name.unwrap_or_else(|| stem.to_string()),
+        name,
         ..Scenario::a()
     };
     scenario.obstacles.clear();

@@ -2,7 +2,7 @@
 //! written in (`mpc_codegen::formula`): what they read, and the line each mistake names.
 
 use asr_models::scenario::{Obstacle, Planner, Scenario};
-use asr_models::scenario_file::{FileError, parse};
+use asr_models::scenario_file::{FileError, MAX_NAME, parse};
 use mpc_codegen::formula::Formula;
 use proptest::prelude::*;
 
@@ -180,4 +180,59 @@ fn mistakes_name_their_line() {
             err.line
         );
     }
+}
+
+/// A run's name becomes its file names in the output folder: a name that could reach outside
+/// it (a separator, `..`, an absolute path, NUL) or that is empty or very long is an error at
+/// the `name` line, and a file without a name whose stem is such a name is one too.
+#[test]
+fn names_that_could_leave_the_output_folder_are_refused() {
+    let long = "x".repeat(MAX_NAME + 1);
+    for bad in [
+        "../../escape",
+        "..",
+        "a/b",
+        "/tmp/abs",
+        "a\\b",
+        "nul\u{0}byte",
+        ".hidden",
+        "",
+        "tab\there",
+        "é",
+        long.as_str(),
+    ] {
+        let text = format!("name = {}\n{GOOD}", toml_string(bad));
+        let err = parse(&text, "ok").expect_err(bad);
+        assert_eq!(err.line, 1, "{bad:?}: {err}");
+        assert!(err.message.starts_with("`name`"), "{bad:?}: {err}");
+        let err = parse(GOOD, bad).expect_err(bad);
+        assert!(
+            err.message.contains("give `name"),
+            "{bad:?} as a stem: {err}"
+        );
+    }
+    let good = "zig-zag_1.2";
+    assert_eq!(
+        parse(&format!("name = \"{good}\"\n{GOOD}"), "ok")
+            .unwrap()
+            .name,
+        good
+    );
+    let longest = "y".repeat(MAX_NAME);
+    assert_eq!(parse(GOOD, &longest).unwrap().name, longest);
+}
+
+/// `s` as a TOML basic string.
+fn toml_string(s: &str) -> String {
+    let mut out = String::from("\"");
+    for c in s.chars() {
+        match c {
+            '"' => out.push_str("\\\""),
+            '\\' => out.push_str("\\\\"),
+            c if c.is_control() => out.push_str(&format!("\\u{:04X}", c as u32)),
+            c => out.push(c),
+        }
+    }
+    out.push('"');
+    out
 }

@@ -22,7 +22,10 @@ use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Parser)]
-#[command(about = "Runs the amphibious spherical robot's scenarios through the two-layer MPC")]
+#[command(
+    version,
+    about = "Runs the amphibious spherical robot's scenarios through the two-layer MPC"
+)]
 struct Cli {
     /// Where the CSV files and the summary go.
     #[arg(long, default_value = "results", global = true)]
