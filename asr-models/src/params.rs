@@ -29,3 +29,10 @@ pub const S_OBS: f64 = 50.0;
 pub const U_MAX: f64 = 1.0;
 /// Soft yaw-rate limit of the tracker [rad/s].
 pub const R_MAX: f64 = 2.0;
+
+/// The top steady surge speed [m/s], about 1.155: all four thrusters at [`F_MAX`] against
+/// the surge damping, `4 F_MAX = D11 u + XU u^2`.
+pub fn top_speed() -> f64 {
+    let thrust = 4.0 * F_MAX;
+    (-D11 + (D11 * D11 + 4.0 * XU * thrust).sqrt()) / (2.0 * XU)
+}

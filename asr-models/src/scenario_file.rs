@@ -185,7 +185,7 @@ pub fn parse(text: &str, stem: &str) -> Result<Scenario, FileError> {
         return Err(at(span, "`start` must be finite".into()));
     }
     if let Some(d) = file.duration {
-        scenario.duration = positive(d, &at, "duration")?;
+        scenario.duration = within(d, &at, "duration", MAX_DURATION, "s")?;
     }
     scenario.path = path(file.path).map_err(|(span, m)| at(span, m))?;
     for o in file.obstacles {
@@ -211,15 +211,16 @@ pub fn parse(text: &str, stem: &str) -> Result<Scenario, FileError> {
         });
     }
     if let Some(c) = file.controller {
-        for (field, value, name) in [
-            (&mut scenario.speed, c.speed, "speed"),
-            (&mut scenario.s_obs, c.s_obs, "s_obs"),
-            (&mut scenario.window, c.window, "window"),
-            (&mut scenario.u_max, c.u_max, "u_max"),
-            (&mut scenario.r_max, c.r_max, "r_max"),
+        let top = crate::params::top_speed();
+        for (field, value, name, max, unit) in [
+            (&mut scenario.speed, c.speed, "speed", top, "m/s"),
+            (&mut scenario.s_obs, c.s_obs, "s_obs", MAX_S_OBS, ""),
+            (&mut scenario.window, c.window, "window", MAX_WINDOW, "m"),
+            (&mut scenario.u_max, c.u_max, "u_max", top, "m/s"),
+            (&mut scenario.r_max, c.r_max, "r_max", MAX_YAW_RATE, "rad/s"),
         ] {
             if let Some(v) = value {
-                *field = positive(v, &at, name)?;
+                *field = within(v, &at, name, max, unit)?;
             }
         }
         if let Some(p) = c.planner {
@@ -253,24 +254,41 @@ pub fn parse(text: &str, stem: &str) -> Result<Scenario, FileError> {
 
 /// Reads the scenario file at `path`.
 pub fn read(path: &std::path::Path) -> Result<Scenario, Box<dyn std::error::Error>> {
-    let text = std::fs::read_to_string(path)?;
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("file");
     parse(&text, stem).map_err(|e| format!("{}: {e}", path.display()).into())
 }
 
-fn positive(
+/// The longest run a file may ask for [s]: an hour, 72,000 control periods.
+pub const MAX_DURATION: f64 = 3600.0;
+/// The largest obstacle weight `s_obs`.
+pub const MAX_S_OBS: f64 = 1e6;
+/// The widest start-point window [m].
+pub const MAX_WINDOW: f64 = 10.0;
+/// The largest yaw-rate limit `r_max` [rad/s].
+pub const MAX_YAW_RATE: f64 = 100.0;
+
+/// `v` when it is a number in `(0, max]`, else the error at its line, with the range.
+fn within(
     v: Spanned<f64>,
     at: &dyn Fn(Range<usize>, String) -> FileError,
     name: &str,
+    max: f64,
+    unit: &str,
 ) -> Result<f64, FileError> {
     let span = v.span();
     let v = v.into_inner();
-    if v.is_finite() && v > 0.0 {
+    if v.is_finite() && v > 0.0 && v <= max {
         Ok(v)
     } else {
+        let unit = if unit.is_empty() {
+            String::new()
+        } else {
+            format!(" {unit}")
+        };
         Err(at(
             span,
-            format!("`{name}` must be a positive number, not {v}"),
+            format!("`{name}` must be a positive number at most {max}{unit}, not {v}"),
         ))
     }
 }

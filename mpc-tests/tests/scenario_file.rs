@@ -1,8 +1,11 @@
 //! Scenario files (`asr_models::scenario_file`) and the run-time formulas their paths are
 //! written in (`mpc_codegen::formula`): what they read, and the line each mistake names.
 
+use asr_models::params::top_speed;
 use asr_models::scenario::{Obstacle, Planner, Scenario};
-use asr_models::scenario_file::{FileError, MAX_NAME, parse};
+use asr_models::scenario_file::{
+    FileError, MAX_DURATION, MAX_NAME, MAX_S_OBS, MAX_WINDOW, MAX_YAW_RATE, parse,
+};
 use mpc_codegen::formula::Formula;
 use proptest::prelude::*;
 
@@ -235,4 +238,48 @@ fn toml_string(s: &str) -> String {
     }
     out.push('"');
     out
+}
+
+/// Every number setting has a range: its largest value is taken, a value just above it, zero,
+/// a negative one and NaN are errors at its line that state the range.
+#[test]
+fn settings_outside_their_range_are_errors_at_their_line() {
+    let top = top_speed();
+    assert!((top - 1.155).abs() < 1e-3, "top steady speed {top}");
+    for (key, max) in [
+        ("duration", MAX_DURATION),
+        ("speed", top),
+        ("s_obs", MAX_S_OBS),
+        ("window", MAX_WINDOW),
+        ("u_max", top),
+        ("r_max", MAX_YAW_RATE),
+    ] {
+        let line_of = |text: &str| {
+            text.lines()
+                .position(|l| l.starts_with(&format!("{key} = ")))
+                .map(|k| k + 1)
+        };
+        let with = |v: f64| {
+            let value = if v.is_nan() {
+                "nan".to_string()
+            } else {
+                format!("{v:?}")
+            };
+            let setting = format!("{key} = {value}");
+            match GOOD.lines().find(|l| l.starts_with(&format!("{key} = "))) {
+                Some(old) => GOOD.replacen(old, &setting, 1),
+                None => GOOD.replacen("[controller]", &format!("[controller]\n{setting}"), 1),
+            }
+        };
+        assert!(parse(&with(max), "ok").is_ok(), "{key} = {max}");
+        for bad in [max * (1.0 + 1e-9), 0.0, -1.0, f64::NAN] {
+            let text = with(bad);
+            let err = parse(&text, "ok").expect_err(&format!("{key} = {bad}"));
+            assert_eq!(Some(err.line), line_of(&text), "{key} = {bad}: {err}");
+            assert!(
+                err.message.contains(&format!("at most {max}")),
+                "{key} = {bad}: {err}"
+            );
+        }
+    }
 }

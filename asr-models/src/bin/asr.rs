@@ -51,9 +51,9 @@ enum Command {
     /// Robustness: many runs of A and B with the plant's masses and damping off by up to
     /// 20%, a current of up to 0.05 m/s and noise on every measured state (in parallel).
     Robustness {
-        /// Runs per scenario.
-        #[arg(long, default_value_t = 500)]
-        runs: usize,
+        /// Runs per scenario (at least 1).
+        #[arg(long, default_value_t = 500, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+        runs: u64,
         /// Seed of the sample.
         #[arg(long, default_value_t = 1)]
         seed: u64,
@@ -211,7 +211,7 @@ fn run(cli: Cli) -> Result<String, String> {
     let out = &cli.out;
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     if let Command::Robustness { runs, seed } = cli.command {
-        return robustness(&scenarios, runs, seed, out);
+        return robustness(&scenarios, runs as usize, seed, out);
     }
     let mut summaries = Vec::new();
     let mut runs = Vec::new();

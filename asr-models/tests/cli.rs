@@ -1,0 +1,88 @@
+//! The `asr` command as a user calls it: what it refuses, and that a refused scenario file
+//! writes nothing, inside or outside `--out`.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn asr(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_asr"))
+        .args(args)
+        .output()
+        .expect("asr runs")
+}
+
+/// A fresh folder of this test's own under the system's temporary folder.
+fn folder(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("asr-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("a temporary folder");
+    dir
+}
+
+#[test]
+fn version_is_printed() {
+    let out = asr(&["--version"]);
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stdout).starts_with("asr-models "));
+}
+
+#[test]
+fn zero_robustness_runs_are_refused() {
+    let out = asr(&["robustness", "--runs", "0"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--runs"));
+}
+
+#[test]
+fn a_missing_scenario_file_is_named() {
+    let dir = folder("missing");
+    let missing = dir.join("nowhere.toml");
+    let out = asr(&[
+        "run",
+        missing.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("nowhere.toml"));
+}
+
+#[test]
+fn a_name_that_climbs_out_of_the_output_folder_writes_nothing() {
+    let dir = folder("escape");
+    let file = dir.join("evil.toml");
+    std::fs::write(
+        &file,
+        "name = \"../../escape\"\nstart = [0.0, 0.0, 0.0, 0.15, 0.0]\nduration = 1.0\n\
+         [path]\nkind = \"polyline\"\npoints = [[0.0, 0.0], [5.0, 0.0]]\n",
+    )
+    .unwrap();
+    let out_dir = dir.join("a").join("b");
+    let out = asr(&[
+        "run",
+        file.to_str().unwrap(),
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("line 1") && stderr.contains("name"),
+        "{stderr}"
+    );
+    // Only the scenario file and the (empty) output folder exist under the test's folder.
+    let mut found = Vec::new();
+    let mut stack = vec![dir.clone()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                found.push(p);
+            }
+        }
+    }
+    assert_eq!(found, vec![file], "files written");
+    let _ = std::fs::remove_dir_all(&dir);
+}
