@@ -50,12 +50,8 @@ pub struct ModelFunctions {
 
 /// One penalty's functions and shape.
 pub struct PenaltyFunction {
-    /// Value, gradient and packed Hessian.
+    /// Value, gradient and packed Hessian, in that order.
     pub code: Vec<Id>,
-    /// The value alone (for the objective).
-    pub value: Vec<Id>,
-    /// The value and the gradient (for the objective's gradient).
-    pub gradient: Vec<Id>,
     /// The states it depends on.
     pub args: Vec<usize>,
     /// The run-time array it sums over (its index among the arrays and its field name).
@@ -64,6 +60,18 @@ pub struct PenaltyFunction {
     pub fields: usize,
     /// The graph input of its entry's first field.
     pub first_field: usize,
+}
+
+impl PenaltyFunction {
+    /// The value alone (for the objective).
+    pub fn value(&self) -> &[Id] {
+        &self.code[..1]
+    }
+
+    /// The value and the gradient (for the objective's gradient).
+    pub fn gradient(&self) -> &[Id] {
+        &self.code[..1 + self.args.len()]
+    }
 }
 
 impl ModelFunctions {
@@ -96,10 +104,6 @@ impl ModelFunctions {
                 code: std::iter::once(d.value)
                     .chain(d.grad.iter().copied())
                     .chain(d.hess.iter().copied())
-                    .collect(),
-                value: vec![d.value],
-                gradient: std::iter::once(d.value)
-                    .chain(d.grad.iter().copied())
                     .collect(),
                 args: d.args.clone(),
                 array: p.over.clone(),

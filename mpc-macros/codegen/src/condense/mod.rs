@@ -57,8 +57,6 @@ pub struct Condensed {
     pub functions: ModelFunctions,
     /// The condensing.
     pub condensing: Condensing,
-    /// Whether the condensing is unrolled over the stages (else a loop).
-    pub unroll: bool,
     /// Mode `qp`: rows of `L^-1` for the constant Hessian `H = L L'` (moves, then slacks).
     pub factor: Option<Vec<Vec<f64>>>,
     /// The operations of one pass of each kind.
@@ -111,7 +109,6 @@ impl Condensed {
             layout,
             functions,
             condensing,
-            unroll,
             factor,
             operations,
         })
@@ -145,10 +142,10 @@ impl OperationCounts {
             gradient: np
                 * (linearize
                     + observe
-                    + penalties_ops(|pf| &pf.gradient)
+                    + penalties_ops(|pf| pf.gradient())
                     + 2 * (ns * ns + ns * nu + nobs * ns + nobs))
                 + 8 * nuc,
-            objective: np * (step + observed + penalties_ops(|pf| &pf.value) + 3 * nobs) + 6 * nuc,
+            objective: np * (step + observed + penalties_ops(|pf| pf.value()) + 3 * nobs) + 6 * nuc,
         }
     }
 }

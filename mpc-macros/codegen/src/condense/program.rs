@@ -168,6 +168,11 @@ impl Condensing {
         }
     }
 
+    /// Whether the code is unrolled over the stages (else a loop).
+    pub fn is_unrolled(&self) -> bool {
+        self.looped.is_none()
+    }
+
     /// The arithmetic operations of one condensing at run time.
     pub fn operations(&self, np: usize) -> usize {
         match (&self.looped, &self.unrolled) {

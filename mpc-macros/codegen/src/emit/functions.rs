@@ -117,8 +117,8 @@ pub fn model_functions(model: &Model, f: &ModelFunctions) -> TokenStream {
         let nh = na * (na + 1) / 2;
         let (all, value_code, gradient_code) = (
             code(f, &pf.code, pf.first_field),
-            code(f, &pf.value, pf.first_field),
-            code(f, &pf.gradient, pf.first_field),
+            code(f, pf.value(), pf.first_field),
+            code(f, pf.gradient(), pf.first_field),
         );
         let b = &all.body;
         let v = &all.values;

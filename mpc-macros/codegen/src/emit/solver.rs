@@ -108,7 +108,7 @@ pub fn solver(model: &Model, c: &Condensed) -> Solver {
     };
     let (types, kernel_items) = kernels.emit();
     let constants = controller_constants(model, c);
-    let methods = controller_methods(model, layout, &x, c.unroll);
+    let methods = controller_methods(model, layout, &x, c.condensing.is_unrolled());
     let flat = flat_impl(model, layout, f, &x);
     let items = quote! {
         #kernel_items
@@ -133,7 +133,7 @@ pub fn solver(model: &Model, c: &Condensed) -> Solver {
 /// The controller's constants: the operation counts, the form of the condensing and the
 /// constant factor.
 fn controller_constants(model: &Model, c: &Condensed) -> TokenStream {
-    let (name, layout, unroll) = (&model.name, &c.layout, c.unroll);
+    let (name, layout, unroll) = (&model.name, &c.layout, c.condensing.is_unrolled());
     let ops = &c.operations;
     let (generated_ops, gradient_ops, objective_ops) =
         (ops.linearization, ops.gradient, ops.objective);
