@@ -2558,11 +2558,25 @@ const _: () = {
                 ::mpc_runtime::mpc::Quantity::State(2usize),
             ],
             track: &[
-                (::mpc_runtime::mpc::Quantity::State(0usize), 100f64),
-                (::mpc_runtime::mpc::Quantity::State(1usize), 100f64),
-                (::mpc_runtime::mpc::Quantity::State(2usize), 10f64),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    100f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    100f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    10f64,
+                ),
             ],
             terminal: &[],
+            terminal_lqr: None,
+            zero_order_hold: None,
             input_weight: &[0.01f64, 0.01f64, 0.01f64, 0.01f64],
             input_rate_weight: &[0f64, 0f64, 0f64, 0f64],
             bounds: &[

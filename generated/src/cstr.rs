@@ -1591,8 +1591,16 @@ const _: () = {
             prediction: 20usize,
             control: 20usize,
             reference: &[::mpc_runtime::mpc::Quantity::State(1usize)],
-            track: &[(::mpc_runtime::mpc::Quantity::State(1usize), 1f64)],
+            track: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    1f64,
+                ),
+            ],
             terminal: &[],
+            terminal_lqr: None,
+            zero_order_hold: None,
             input_weight: &[0f64, 0f64],
             input_rate_weight: &[0.00001f64, 0.00000000025f64],
             bounds: &[

@@ -395,14 +395,36 @@ const _: () = {
                 ::mpc_runtime::mpc::Quantity::State(2usize),
             ],
             track: &[
-                (::mpc_runtime::mpc::Quantity::State(0usize), 10f64),
-                (::mpc_runtime::mpc::Quantity::State(1usize), 10f64),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    10f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    10f64,
+                ),
             ],
             terminal: &[
-                (::mpc_runtime::mpc::Quantity::State(0usize), 50f64),
-                (::mpc_runtime::mpc::Quantity::State(1usize), 50f64),
-                (::mpc_runtime::mpc::Quantity::State(2usize), 2f64),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    50f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    50f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    2f64,
+                ),
             ],
+            terminal_lqr: None,
+            zero_order_hold: None,
             input_weight: &[0.001f64, 0.001f64],
             input_rate_weight: &[0.01f64, 0.01f64],
             bounds: &[

@@ -254,10 +254,26 @@ const _: () = {
                 ::mpc_runtime::mpc::Quantity::State(1usize),
             ],
             track: &[
-                (::mpc_runtime::mpc::Quantity::State(0usize), 10f64),
-                (::mpc_runtime::mpc::Quantity::State(1usize), 1f64),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    10f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    1f64,
+                ),
             ],
-            terminal: &[(::mpc_runtime::mpc::Quantity::State(0usize), 50f64)],
+            terminal: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    50f64,
+                ),
+            ],
+            terminal_lqr: None,
+            zero_order_hold: None,
             input_weight: &[0.1f64],
             input_rate_weight: &[0f64],
             bounds: &[

@@ -11,6 +11,10 @@
 //! - [`obstacle_unicycle`]: nonlinear, obstacle penalties over a run-time array, mode `sqp`;
 //! - [`soft_circle`]: a soft nonlinear constraint (a bounded output), mode `sqp`;
 //! - [`bicycle`]: a nonlinear tracker, mode `rti`;
+//! - [`cartpole`]: the nonlinear cart-pole, mode `sqp`, with `terminal lqr` taken at the
+//!   upright equilibrium;
+//! - [`cartpole_lqr`]: TinyMPC's cart-pole linearised upright: a full stage weight matrix,
+//!   `terminal lqr`, the exact zero-order hold (`discretize zoh`);
 //! - [`cstr`]: do-mpc's stirred tank reactor in physical units (gradients of order 1e-3),
 //!   mode `sqp` at `tol = 1e-12`;
 //! - the ASR's controllers and the other vehicles (`asr-models`, `mpc-vehicles`), whose
@@ -26,6 +30,10 @@ pub mod asr_tracker;
 pub mod asr_tracker_rti;
 #[rustfmt::skip]
 pub mod bicycle;
+#[rustfmt::skip]
+pub mod cartpole;
+#[rustfmt::skip]
+pub mod cartpole_lqr;
 #[rustfmt::skip]
 pub mod cstr;
 #[rustfmt::skip]

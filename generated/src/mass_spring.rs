@@ -269,8 +269,16 @@ const _: () = {
             prediction: 15usize,
             control: 3usize,
             reference: &[::mpc_runtime::mpc::Quantity::State(0usize)],
-            track: &[(::mpc_runtime::mpc::Quantity::State(0usize), 10f64)],
+            track: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    10f64,
+                ),
+            ],
             terminal: &[],
+            terminal_lqr: None,
+            zero_order_hold: None,
             input_weight: &[0.05f64],
             input_rate_weight: &[0.01f64],
             bounds: &[

@@ -279,11 +279,27 @@ const _: () = {
                 ::mpc_runtime::mpc::Quantity::State(0usize),
                 ::mpc_runtime::mpc::Quantity::State(1usize),
             ],
-            track: &[(::mpc_runtime::mpc::Quantity::State(0usize), 50f64)],
-            terminal: &[
-                (::mpc_runtime::mpc::Quantity::State(0usize), 100f64),
-                (::mpc_runtime::mpc::Quantity::State(1usize), 10f64),
+            track: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    50f64,
+                ),
             ],
+            terminal: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    100f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    10f64,
+                ),
+            ],
+            terminal_lqr: None,
+            zero_order_hold: None,
             input_weight: &[0.01f64],
             input_rate_weight: &[0.05f64],
             bounds: &[

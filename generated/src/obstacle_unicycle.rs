@@ -500,10 +500,20 @@ const _: () = {
                 ::mpc_runtime::mpc::Quantity::State(1usize),
             ],
             track: &[
-                (::mpc_runtime::mpc::Quantity::State(0usize), 5f64),
-                (::mpc_runtime::mpc::Quantity::State(1usize), 5f64),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    5f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    5f64,
+                ),
             ],
             terminal: &[],
+            terminal_lqr: None,
+            zero_order_hold: None,
             input_weight: &[0.1f64, 0.1f64],
             input_rate_weight: &[0.05f64, 0.05f64],
             bounds: &[
@@ -2814,10 +2824,20 @@ const _: () = {
                 ::mpc_runtime::mpc::Quantity::State(1usize),
             ],
             track: &[
-                (::mpc_runtime::mpc::Quantity::State(0usize), 5f64),
-                (::mpc_runtime::mpc::Quantity::State(1usize), 5f64),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    5f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    5f64,
+                ),
             ],
             terminal: &[],
+            terminal_lqr: None,
+            zero_order_hold: None,
             input_weight: &[0.1f64, 0.1f64],
             input_rate_weight: &[0.05f64, 0.05f64],
             bounds: &[

@@ -697,15 +697,41 @@ const _: () = {
                 ::mpc_runtime::mpc::Quantity::State(5usize),
             ],
             track: &[
-                (::mpc_runtime::mpc::Quantity::State(0usize), 20f64),
-                (::mpc_runtime::mpc::Quantity::State(1usize), 20f64),
-                (::mpc_runtime::mpc::Quantity::State(2usize), 1f64),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    20f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    20f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    1f64,
+                ),
             ],
             terminal: &[
-                (::mpc_runtime::mpc::Quantity::State(3usize), 5f64),
-                (::mpc_runtime::mpc::Quantity::State(4usize), 5f64),
-                (::mpc_runtime::mpc::Quantity::State(5usize), 1f64),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(3usize),
+                    ::mpc_runtime::mpc::Quantity::State(3usize),
+                    5f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(4usize),
+                    ::mpc_runtime::mpc::Quantity::State(4usize),
+                    5f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(5usize),
+                    ::mpc_runtime::mpc::Quantity::State(5usize),
+                    1f64,
+                ),
             ],
+            terminal_lqr: None,
+            zero_order_hold: None,
             input_weight: &[0.05f64, 0.05f64],
             input_rate_weight: &[0f64, 0f64],
             bounds: &[

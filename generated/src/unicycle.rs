@@ -370,11 +370,25 @@ const _: () = {
                 ::mpc_runtime::mpc::Quantity::State(2usize),
             ],
             track: &[
-                (::mpc_runtime::mpc::Quantity::Output(0usize), 10f64),
-                (::mpc_runtime::mpc::Quantity::Output(1usize), 10f64),
-                (::mpc_runtime::mpc::Quantity::State(2usize), 0.5f64),
+                (
+                    ::mpc_runtime::mpc::Quantity::Output(0usize),
+                    ::mpc_runtime::mpc::Quantity::Output(0usize),
+                    10f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::Output(1usize),
+                    ::mpc_runtime::mpc::Quantity::Output(1usize),
+                    10f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    0.5f64,
+                ),
             ],
             terminal: &[],
+            terminal_lqr: None,
+            zero_order_hold: None,
             input_weight: &[0.1f64, 0.1f64],
             input_rate_weight: &[0.05f64, 0.05f64],
             bounds: &[
@@ -2236,11 +2250,25 @@ const _: () = {
                 ::mpc_runtime::mpc::Quantity::State(2usize),
             ],
             track: &[
-                (::mpc_runtime::mpc::Quantity::Output(0usize), 10f64),
-                (::mpc_runtime::mpc::Quantity::Output(1usize), 10f64),
-                (::mpc_runtime::mpc::Quantity::State(2usize), 0.5f64),
+                (
+                    ::mpc_runtime::mpc::Quantity::Output(0usize),
+                    ::mpc_runtime::mpc::Quantity::Output(0usize),
+                    10f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::Output(1usize),
+                    ::mpc_runtime::mpc::Quantity::Output(1usize),
+                    10f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    0.5f64,
+                ),
             ],
             terminal: &[],
+            terminal_lqr: None,
+            zero_order_hold: None,
             input_weight: &[0.1f64, 0.1f64],
             input_rate_weight: &[0.05f64, 0.05f64],
             bounds: &[

@@ -1292,10 +1292,20 @@ const _: () = {
                 ::mpc_runtime::mpc::Quantity::State(1usize),
             ],
             track: &[
-                (::mpc_runtime::mpc::Quantity::State(0usize), 10f64),
-                (::mpc_runtime::mpc::Quantity::State(1usize), 10f64),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    10f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    10f64,
+                ),
             ],
             terminal: &[],
+            terminal_lqr: None,
+            zero_order_hold: None,
             input_weight: &[0.001f64, 0.01f64],
             input_rate_weight: &[0f64, 0f64],
             bounds: &[

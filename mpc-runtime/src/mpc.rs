@@ -5,8 +5,8 @@
 //! the generated code and the witness follow them):
 //!
 //! ```text
-//! minimise   sum_{k=1..Np} sum_t  q_t (y_t(x_k) - r_{k,t})^2          tracking
-//!          +               sum_t  qf_t (y_t(x_Np) - r_{Np,t})^2         terminal
+//! minimise   sum_{k=1..Np} e_k' W e_k,  e_k = y(x_k) - r_k            tracking
+//!          + e_Np' Wf e_Np  (over the terminal quantities)               terminal
 //!          + sum_{j=0..Nc-1} sum_i R_i (u_{j,i} - uref_i)^2              input, once per move
 //!          + sum_{j=0..Nc-1} sum_i W_i (u_{j,i} - u_{j-1,i})^2           rate, u_{-1} = previous
 //!          + sum_slacks  (w s + w * SOFT_L2_PER_L1 * s^2)                soft bounds
@@ -14,6 +14,15 @@
 //!            hard input bounds on every move, hard increment bounds on u_j - u_{j-1}
 //!            lo - s <= y(x_k) <= hi + s,  s >= 0, k = 1..Np              soft bounds
 //! ```
+//!
+//! `W` and `Wf` are symmetric positive semidefinite matrices over their quantities
+//! (diagonal for `diag(..)` or a number; see [`Weighted`]). `terminal lqr` makes `Wf = P -
+//! C'QC` over every state, `P` the stabilising solution of the discrete algebraic Riccati
+//! equation of the model linearised at an operating point ([`Description::terminal_lqr`]):
+//! the cost of the infinite horizon after `Np` under the LQR feedback, exact for a linear
+//! model with `Nc = Np` wherever no bound binds. The model `F` is the declared discrete map, an
+//! explicit integration of the continuous one, or its exact zero-order hold
+//! ([`Description::zero_order_hold`]).
 //!
 //! Slacks are ordered bound by bound (in declaration order, one bound per quantity), then
 //! side (lower, then upper, where the side exists), then stage `k = 1..Np`. A linear model
@@ -33,8 +42,9 @@ pub const SOFT_L2_PER_L1: f64 = 1e-2;
 #[non_exhaustive]
 pub enum Status {
     /// The answer met the stopping test: for `sqp`, the scaled KKT residual at the answer is
-    /// at most `tol` (or the QP's step from it vanished to `tol`); for `qp`, the QP of the
-    /// linear model, which is the problem, was solved to its tolerance.
+    /// at most `tol` (with the multipliers of the QP at the answer, when that QP's step
+    /// vanished); for `qp`, the QP of the linear model, which is the problem, was solved to
+    /// its tolerance.
     Converged,
     /// One QP was solved and its answer taken whole (modes `ltv` and `rti`): one iteration
     /// towards the optimum, not tested for it. The step's `kkt_residual` is the residual of
@@ -44,6 +54,11 @@ pub enum Status {
     /// The SQP solved its `max_iter` QPs without meeting the stopping test; the answer is its
     /// last iterate, `kkt_residual` its residual.
     MaxIterations,
+    /// Two SQP iterations in a row took QP steps that vanished (to `tol` relative to the
+    /// moves), the residual did not fall between them and is above `tol`: the iterate cannot
+    /// be improved at working precision (acados' `MINSTEP`). The answer is that iterate,
+    /// `kkt_residual` its residual: a `tol` below the problem's rounding asks for this.
+    Stalled,
     /// An SQP iteration after the first could not solve its QP (see [`SolveError`] for why a
     /// QP fails); the answer is the last iterate, `kkt_residual` its residual.
     QpFailed,
@@ -180,8 +195,20 @@ pub struct Bound {
     pub soft: Option<f64>,
 }
 
-/// A weighted tracking term: quantity and weight.
-pub type Weighted = (Quantity, f64);
+/// An entry of a tracking term's weight matrix: `weight * (y_left - r_left) * (y_right -
+/// r_right)`. A diagonal weight is an entry with `left == right`; a full matrix lists its
+/// diagonal and each nonzero entry off it, both `(a, b)` and `(b, a)`.
+pub type Weighted = (Quantity, Quantity, f64);
+
+/// Where the LQR terminal cost is linearised: the model's Jacobians and the tracked
+/// quantities' gradients are taken there (for a linear model, anywhere: zeros).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OperatingPoint {
+    /// The states.
+    pub state: &'static [f64],
+    /// The inputs.
+    pub input: &'static [f64],
+}
 
 /// Where a solve of a nonlinear model starts (its nominal moves: the linearisation point of
 /// modes `ltv` and `rti`, the first iterate of `sqp`) from the previous solve's moves.
@@ -299,6 +326,15 @@ pub struct Description {
     pub track: &'static [Weighted],
     /// Terminal terms (stage `Np`, in addition).
     pub terminal: &'static [Weighted],
+    /// `terminal lqr`: the terminal term is `(x_Np - r)' (P - C'QC) (x_Np - r)` over every
+    /// state (`r` their reference columns), `P` the stabilising solution of the discrete
+    /// algebraic Riccati equation of `(A, B, C'QC, R)` at this point: `A`, `B` the discrete
+    /// model's Jacobians, `C` the tracked quantities' gradients, `Q` the `track` weights, `R`
+    /// the `input` weights. [`Description::terminal`] is empty then.
+    pub terminal_lqr: Option<OperatingPoint>,
+    /// The sample time, when the discrete model is the exact zero-order hold of the linear
+    /// continuous one ([`Model::derivative_into`]).
+    pub zero_order_hold: Option<f64>,
     /// Input weights, one per input (applied once per move), against the input reference.
     pub input_weight: &'static [f64],
     /// Increment weights, one per input.
@@ -342,6 +378,13 @@ pub trait Model {
     fn outputs_into<S: crate::Scalar>(x: &[S], p: &[S], y: &mut [S]);
     /// Penalty `j` at `x` for one entry of its array (`entry` empty for a penalty without).
     fn penalty<S: crate::Scalar>(j: usize, x: &[S], p: &[S], entry: &[S]) -> S;
+    /// The continuous dynamics `dx = f(x, u, p)` of a model discretised by zero-order hold
+    /// ([`Description::zero_order_hold`]), from which the generic path holds the model over
+    /// the sample its own way. Other models do not define it, and it fills `dx` with NaN.
+    fn derivative_into<S: crate::Scalar>(x: &[S], u: &[S], p: &[S], dx: &mut [S]) {
+        let _ = (x, u, p);
+        dx.fill(S::constant(f64::NAN));
+    }
 }
 
 /// The arguments of one solve as flat slices (see [`Controller`]).

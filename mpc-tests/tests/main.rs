@@ -6,6 +6,7 @@ mod contract;
 mod controllers;
 mod emit;
 mod generated;
+mod language;
 mod model;
 mod nonlinear;
 mod parse;

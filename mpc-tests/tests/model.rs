@@ -87,7 +87,15 @@ fn tracker_model_is_resolved() {
         track.targets,
         vec![Quantity::State(0), Quantity::State(1), Quantity::State(2)]
     );
-    assert_eq!(track.weights, vec![100.0, 100.0, 10.0]);
+    assert_eq!(
+        track.weights,
+        vec![
+            vec![100.0, 0.0, 0.0],
+            vec![0.0, 100.0, 0.0],
+            vec![0.0, 0.0, 10.0]
+        ],
+        "a diagonal is the weight matrix's"
+    );
     assert_eq!(m.cost.input.as_ref().unwrap().len(), 4);
     assert_eq!(m.cost.input_rate, Some(vec![0.1; 4]));
     assert_eq!(m.bounds.len(), 8);

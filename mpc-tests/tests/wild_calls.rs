@@ -12,6 +12,8 @@ use mpc_generated::asr_replanner::AsrReplanner;
 use mpc_generated::asr_tracker::{AsrTracker, AsrTrackerUnrolled};
 use mpc_generated::asr_tracker_rti::AsrTrackerRti;
 use mpc_generated::bicycle::Bicycle;
+use mpc_generated::cartpole::Cartpole;
+use mpc_generated::cartpole_lqr::CartpoleLqr;
 use mpc_generated::diff_drive::DiffDrive;
 use mpc_generated::double_integrator::DoubleIntegrator;
 use mpc_generated::mass_spring::MassSpring;
@@ -446,6 +448,8 @@ fn instances() -> Vec<Box<dyn Instance>> {
         of::<f64, AsrTracker>("asr_tracker"),
         of::<f64, AsrTrackerUnrolled>("asr_tracker_unrolled"),
         of::<f64, Bicycle>("bicycle"),
+        of::<f64, Cartpole>("cartpole"),
+        of::<f64, CartpoleLqr>("cartpole_lqr"),
         of::<f64, DiffDrive>("diff_drive"),
         of::<f32, DiffDrive<f32>>("diff_drive_f32"),
         of::<f64, DoubleIntegrator>("double_integrator"),

@@ -6,12 +6,15 @@
 //! functions and the condensing programs as graph nodes, the constant factor, the operation
 //! counts) -> [`emit`] (prints that product as Rust). [`symbolic`] is the expression graph
 //! the middle stages build on (derivatives, simplification, common subexpressions, the
-//! schedule of a computation); [`formula`] reads run-time formulas in the same language.
+//! schedule of a computation); [`formula`] reads run-time formulas in the same language;
+//! [`linalg`] is the small dense linear algebra the model stage computes with (the
+//! zero-order hold, the LQR terminal weight, weight matrices' eigenvalues).
 #![deny(clippy::too_many_lines)]
 
 pub mod condense;
 pub mod emit;
 pub mod formula;
+pub mod linalg;
 pub mod model;
 pub mod parse;
 pub mod symbolic;

@@ -1,7 +1,8 @@
 //! Sequential quadratic programming in the moves (single shooting): each iteration solves
 //! the QP of the current linearisation and backtracks along its step on the objective
-//! (Armijo), until the scaled KKT residual is below the tolerance or the QP's step vanishes
-//! (the stopping test, see the driver's `kkt_residual_with`).
+//! (Armijo), until the scaled KKT residual is below the tolerance, at the new iterate or, when
+//! the QP's step vanishes, at its start (the stopping test, see the driver's
+//! `kkt_residual_with`).
 
 use super::answer::{Answer, AnswerAt, Run};
 use super::{Kernels, QpBackend, Solver};
@@ -68,6 +69,8 @@ where
         // Whether the QP's Hessian has already served a step since its linearisation: right
         // after such a step the loop's own KKT check would repeat the one that sent it on.
         let mut hessian_reused = false;
+        // The residual where the last QP's step vanished, if the last step did.
+        let mut vanished_at: Option<T> = None;
         loop {
             if run.iterations > 0 && !hessian_reused {
                 run.kkt = self.kkt_residual(&self.nominal_point(), reference);
@@ -93,10 +96,25 @@ where
             run.iterations += 1;
             let decrease = self.take_qp(&mut run, &solution);
             if self.step_vanished(tol) {
-                // The QP's answer is its start: the point is stationary to first order.
-                run.kkt = self.kkt_residual(&self.nominal_point(), reference);
-                run.status = Status::Converged;
-                break;
+                // The QP's answer is its start, so its multipliers are the start's: the
+                // start has converged if its residual with them meets the test (a small step
+                // of an ill-conditioned QP can still leave a gradient).
+                let kkt = self.kkt_residual(&self.nominal_point(), reference);
+                // Two vanished steps in a row and the residual did not fall: it is at the
+                // problem's rounding (a slow but converging iteration still falls).
+                let stalled = vanished_at.is_some_and(|before| kkt >= before);
+                if kkt <= tol || stalled {
+                    run.kkt = kkt;
+                    run.status = if kkt <= tol {
+                        Status::Converged
+                    } else {
+                        Status::Stalled
+                    };
+                    break;
+                }
+                vanished_at = Some(kkt);
+            } else {
+                vanished_at = None;
             }
             // Without soft rows the KKT residual needs only the objective's gradient (the
             // box and the increment rows do not move with the linearisation).
@@ -249,9 +267,9 @@ where
         Ok(())
     }
 
-    /// The step test: the last QP's step in the moves is at most `tol` relative to the
-    /// moves at either end, so the QP's answer is its start. Relative alone: a step of any
-    /// size is large for moves that are all small.
+    /// The step test's first half: the last QP's step in the moves is at most `tol` relative
+    /// to the moves at either end, so the QP's answer is its start. Relative alone: a step of
+    /// any size is large for moves that are all small.
     fn step_vanished(&self, tol: T) -> bool {
         let (step, start) = self.step_and_size();
         let end = (0..NUC).fold(T::ZERO, |m, c| m.max(self.z[c].abs()));

@@ -349,3 +349,28 @@ fn small_gradients_are_no_excuse_to_stop_early() {
     assert_eq!(r.status, Status::Converged);
     assert!(near(&r.moves, [a, a * a], 1e-13), "{:?}", r.moves);
 }
+
+#[test]
+fn a_tolerance_below_rounding_stalls_and_says_so() {
+    // At a = 10 the minimum is on the box and the gradient's terms are of order 1e2, so
+    // rounding leaves a residual of about 2e-13: 1e-12 is met, 1e-14 is not, and the QP's
+    // steps vanish to it.
+    let solve = |tol: f64| {
+        let mut s = GaussNewton::new(Valley::new());
+        s.set_start([[0.0], [0.0]]);
+        let set = SqpSettings { tol, ..SQP };
+        s.solve_sqp::<0>(&set, &0.0, &10.0, &()).expect("solves")
+    };
+    let met = solve(1e-12);
+    assert_eq!(met.status, Status::Converged);
+    assert!(met.kkt_residual <= 1e-12);
+    let below = solve(1e-14);
+    assert_eq!(below.status, Status::Stalled, "{below:?}");
+    assert!(below.kkt_residual > 1e-14 && below.iterations < SQP.max_iter);
+    // Where the one that met 1e-12 ended (the minimum on the box's edge, u1 = 2).
+    assert!(
+        near(&below.moves, flat(&met.moves), 1e-9),
+        "{:?}",
+        below.moves
+    );
+}

@@ -4,5 +4,6 @@
 //! runtime-sized, heap-using, built on Clarabel. Generated solvers are verified against it;
 //! it must never share algorithmic code with them.
 
+mod model;
 pub mod mpc;
 pub mod qp;

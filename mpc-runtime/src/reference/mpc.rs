@@ -13,6 +13,7 @@
 use std::vec;
 use std::vec::Vec;
 
+use super::model::{step, terminal_terms};
 use super::qp::{DenseQpData, ReferenceQpSolution, ReferenceStatus, solve as solve_qp};
 use crate::Dual;
 use crate::mpc::{Description, Model, Quantity, SOFT_L2_PER_L1};
@@ -106,6 +107,11 @@ fn quantity<M: Model>(q: Quantity, x: &[f64], p: &[f64]) -> (f64, Vec<f64>) {
     }
 }
 
+/// The gradient in `x` of quantity `q` at `x`.
+pub(super) fn quantity_gradient<M: Model>(q: Quantity, x: &[f64], p: &[f64]) -> Vec<f64> {
+    quantity::<M>(q, x, p).1
+}
+
 /// `F(x, u)` and its Jacobians `A = dF/dx`, `B = dF/du`, by dual numbers.
 fn linearize<M: Model>(
     x: &[f64],
@@ -115,7 +121,7 @@ fn linearize<M: Model>(
     let (ns, nu) = (x.len(), u.len());
     let pd: Vec<Dual<f64>> = p.iter().map(|v| Dual::constant(*v)).collect();
     let mut next = vec![0.0; ns];
-    M::step_into(x, u, p, &mut next);
+    step::<M, _>(x, u, p, &mut next);
     let mut a = vec![vec![0.0; ns]; ns];
     let mut b = vec![vec![0.0; nu]; ns];
     for seed in 0..ns + nu {
@@ -129,7 +135,7 @@ fn linearize<M: Model>(
         let xd: Vec<Dual<f64>> = x.iter().enumerate().map(|(j, v)| d(j, *v)).collect();
         let ud: Vec<Dual<f64>> = u.iter().enumerate().map(|(j, v)| d(ns + j, *v)).collect();
         let mut nd = vec![Dual::constant(0.0); ns];
-        M::step_into(&xd, &ud, &pd, &mut nd);
+        step::<M, _>(&xd, &ud, &pd, &mut nd);
         for i in 0..ns {
             if seed < ns {
                 a[i][seed] = nd[i].eps;
@@ -139,6 +145,20 @@ fn linearize<M: Model>(
         }
     }
     (next, a, b)
+}
+
+/// The witness's discrete model: the controller's step, or its own zero-order hold of the
+/// continuous dynamics ([`Description::zero_order_hold`]).
+pub fn discrete_step<M: Model>(x: &[f64], u: &[f64], p: &[f64]) -> Vec<f64> {
+    let mut next = vec![0.0; x.len()];
+    step::<M, _>(x, u, p, &mut next);
+    next
+}
+
+/// The witness's terminal terms: the declared ones, or for `terminal lqr` its own `P - C'QC`
+/// over every state (see [`Description::terminal_lqr`]).
+pub fn terminal_weights<M: Model>(p: &[f64]) -> Vec<crate::mpc::Weighted> {
+    terminal_terms::<M>(p)
 }
 
 /// Builds and solves one step of controller `M`'s problem, linearised along its nominal
@@ -309,20 +329,29 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
         }
         rows.push((r, lo, hi));
     };
-    // Tracking, linearised for outputs: y = c x + (ybar - c xbar).
+    // Tracking, linearised for outputs: y = c x + (ybar - c xbar), so the residual is
+    // c x + e0; the entry w e_a e_b adds w (c_a c_b' + c_b c_a') to H and w (e0_b c_a + e0_a
+    // c_b) to g.
+    let terminal = terminal_terms::<M>(p);
     for k in 1..=np {
-        let terms = d.track.iter().chain(if k == np { d.terminal } else { &[] });
-        for (q, w) in terms {
-            let (ybar, c) = quantity::<M>(*q, &xbar[k], p);
+        let terms = d
+            .track
+            .iter()
+            .chain(if k == np { &terminal[..] } else { &[] });
+        let residual = |q: Quantity| {
+            let (ybar, c) = quantity::<M>(q, &xbar[k], p);
             let col = d
-                .reference_column(*q)
+                .reference_column(q)
                 .expect("tracked quantities have a column");
             let cx: f64 = c.iter().zip(&xbar[k]).map(|(a, b)| a * b).sum();
-            let e0 = ybar - cx - data.track[k - 1][col];
+            (ybar - cx - data.track[k - 1][col], c)
+        };
+        for (left, right, w) in terms {
+            let ((ea, ca), (eb, cb)) = (residual(*left), residual(*right));
             for i in 0..ns {
-                g[xi(k, i)] += 2.0 * w * e0 * c[i];
+                g[xi(k, i)] += w * (eb * ca[i] + ea * cb[i]);
                 for j in 0..ns {
-                    h[xi(k, i)][xi(k, j)] += 2.0 * w * c[i] * c[j];
+                    h[xi(k, i)][xi(k, j)] += w * (ca[i] * cb[j] + cb[i] * ca[j]);
                 }
             }
         }
@@ -516,17 +545,23 @@ pub fn objective<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> f64 {
     let p = &data.params;
     let mut x = data.state.clone();
     let mut cost = 0.0;
+    let terminal = terminal_terms::<M>(p);
     for k in 1..=np {
         let mut next = vec![0.0; ns];
-        M::step_into(&x, &moves[(k - 1).min(nc - 1)], p, &mut next);
+        step::<M, _>(&x, &moves[(k - 1).min(nc - 1)], p, &mut next);
         x = next;
-        let terms = d.track.iter().chain(if k == np { d.terminal } else { &[] });
-        for (q, w) in terms {
+        let terms = d
+            .track
+            .iter()
+            .chain(if k == np { &terminal[..] } else { &[] });
+        let residual = |q: Quantity| {
             let col = d
-                .reference_column(*q)
+                .reference_column(q)
                 .expect("tracked quantities have a column");
-            let e = value_of::<M>(*q, &x, p) - data.track[k - 1][col];
-            cost += w * e * e;
+            value_of::<M>(q, &x, p) - data.track[k - 1][col]
+        };
+        for (left, right, w) in terms {
+            cost += w * residual(*left) * residual(*right);
         }
         for b in d.bounds {
             let Some(w) = b.soft else { continue };
@@ -581,7 +616,7 @@ fn qp_at<M: Model>(
             z0[l.ui(k, i)] = u[i];
         }
         let mut next = vec![0.0; l.ns];
-        M::step_into(&x, u, &data.params, &mut next);
+        step::<M, _>(&x, u, &data.params, &mut next);
         x = next;
         for i in 0..l.ns {
             z0[l.xi(k + 1, i)] = x[i];

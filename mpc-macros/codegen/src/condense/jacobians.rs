@@ -57,13 +57,8 @@ pub struct PenaltyDerivatives {
 impl Jacobians {
     /// Differentiates the lowered model in its own graph.
     pub fn new(lowered: &mut Lowered, layout: &Layout) -> Jacobians {
+        let vars = lowered.variables();
         let g = &mut lowered.graph;
-        let vars: Vec<Id> = lowered
-            .states
-            .iter()
-            .chain(&lowered.inputs)
-            .copied()
-            .collect();
         let jac = g.jacobian(&lowered.next, &vars);
         let ns = layout.ns;
         let mut dynamics: Vec<Id> = jac.iter().flat_map(|row| row[..ns].to_vec()).collect();

@@ -18,13 +18,24 @@ pub struct SoftSide {
     pub weight: f64,
 }
 
-/// A weighted tracking term.
-#[derive(Clone, Copy, Debug)]
-pub struct Term {
+/// A tracked quantity's residual `y - r`: the quantity and its reference column.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Residual {
     /// Index into the observed quantities.
     pub observed: usize,
     /// Column of the reference window.
     pub column: usize,
+}
+
+/// One entry of a tracking term's weight matrix: `weight * left * right`. A diagonal
+/// weight is one term with `left == right`; a full matrix contributes each nonzero entry
+/// off the diagonal, both `(a, b)` and `(b, a)`.
+#[derive(Clone, Copy, Debug)]
+pub struct Term {
+    /// The residual of the entry's row.
+    pub left: Residual,
+    /// The residual of its column.
+    pub right: Residual,
     /// Weight.
     pub weight: f64,
 }
@@ -79,9 +90,13 @@ impl Layout {
         let mut reference: Vec<Quantity> = Vec::new();
         let mut terms = |tracking: &Option<crate::model::Tracking>,
                          observe: &mut dyn FnMut(Quantity) -> usize| {
-            let mut out = Vec::new();
-            if let Some(t) = tracking {
-                for (q, w) in t.targets.iter().zip(&t.weights) {
+            let Some(t) = tracking else {
+                return Vec::new();
+            };
+            let residuals: Vec<Residual> = t
+                .targets
+                .iter()
+                .map(|q| {
                     let column = match reference.iter().position(|r| r == q) {
                         Some(c) => c,
                         None => {
@@ -89,11 +104,23 @@ impl Layout {
                             reference.len() - 1
                         }
                     };
-                    out.push(Term {
+                    Residual {
                         observed: observe(*q),
                         column,
-                        weight: *w,
-                    });
+                    }
+                })
+                .collect();
+            let mut out = Vec::new();
+            for (a, left) in residuals.iter().enumerate() {
+                for (b, right) in residuals.iter().enumerate() {
+                    let weight = t.weights[a][b];
+                    if a == b || weight != 0.0 {
+                        out.push(Term {
+                            left: *left,
+                            right: *right,
+                            weight,
+                        });
+                    }
                 }
             }
             out

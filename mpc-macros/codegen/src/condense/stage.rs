@@ -174,8 +174,9 @@ impl<'a> Condenser<'a> {
             coeffs.push(row);
             offsets.push(offset);
         }
-        // Tracking: q (G (U - ubar) + ybar - r)^2 adds 2q G'G to H and 2q G'(ybar - r) to
-        // the gradient (at ubar).
+        // Tracking: the entry w e_a e_b of a weight matrix, with e = G (U - ubar) + ybar - r,
+        // adds 2w G_a'G_b to H and 2w G_a'(ybar_b - r_b) to the gradient (at ubar); summed
+        // over the matrix's entries, 2 G'WG and 2 G'W(ybar - r).
         let mut h = run.h.clone();
         let mut grad = run.g.clone();
         let terminal = if input.terminal { &l.terminal[..] } else { &[] };
@@ -183,14 +184,17 @@ impl<'a> Condenser<'a> {
             if t.weight == 0.0 {
                 continue;
             }
-            let row = &coeffs[t.observed];
-            let d = g.sub(input.observed[t.observed], input.reference[t.column]);
+            let (left, right) = (&coeffs[t.left.observed], &coeffs[t.right.observed]);
+            let d = g.sub(
+                input.observed[t.right.observed],
+                input.reference[t.right.column],
+            );
             for p in 0..nuc {
-                let wp = g.scale(2.0 * t.weight, row[p]);
+                let wp = g.scale(2.0 * t.weight, left[p]);
                 let gp = g.mul(wp, d);
                 grad[p] = g.add(grad[p], gp);
                 for q in 0..=p {
-                    let hpq = g.mul(wp, row[q]);
+                    let hpq = g.mul(wp, right[q]);
                     h[lower_index(p, q)] = g.add(h[lower_index(p, q)], hpq);
                 }
             }
@@ -261,7 +265,7 @@ impl<'a> Condenser<'a> {
     /// Z' F_i Z` per state `i` (`Z = [S_k; E_m]` the sensitivities of `(x_k, u_k)`, `F_i` the
     /// Hessian of `x+_i` in `(x, u)`), then, with `gamma` the gradient of stage `k+1`'s cost
     /// in `x_{k+1}` at the nominal point (tracking residuals and penalty gradients), `C =
-    /// sum_i gamma_i T_{k+1,i} + sum_t 2 w_t (ybar - r) S' [Hess y_t] S` added to `H`.
+    /// sum_i gamma_i T_{k+1,i} + sum_(a,b) 2 w_ab (ybar_b - r_b) S' [Hess y_a] S` added to `H`.
     /// Returns `T_{k+1}`.
     fn curvature(
         &mut self,
@@ -328,8 +332,11 @@ impl<'a> Condenser<'a> {
             if t.weight == 0.0 {
                 continue;
             }
-            let o = t.observed;
-            let r = g.sub(input.observed[o], input.reference[t.column]);
+            let o = t.left.observed;
+            let r = g.sub(
+                input.observed[t.right.observed],
+                input.reference[t.right.column],
+            );
             let wr = g.scale(2.0 * t.weight, r);
             for i in 0..ns {
                 let d = g.mul(wr, input.observed_dx[o * ns + i]);

@@ -12,6 +12,8 @@ use crate::condense::{Condensing, Layout, Place, Program, Source, Stage};
 pub struct CondensingCode {
     /// Unrolled over the stages, or a loop.
     pub unrolled: bool,
+    /// A loop that sums the Hessian in the workspace (not mode `qp`'s, which is constant).
+    pub sums_hessian: bool,
     /// The stores of constants, run once when the workspace is made.
     pub init: TokenStream,
     /// The code of each condensing.
@@ -39,6 +41,7 @@ pub fn condensing(layout: &Layout, c: &Condensing) -> CondensingCode {
     let Some(l) = &c.looped else {
         return CondensingCode {
             unrolled: true,
+            sums_hessian: false,
             init,
             per_solve,
         };
@@ -70,6 +73,7 @@ pub fn condensing(layout: &Layout, c: &Condensing) -> CondensingCode {
         .then(|| quote!(self.curv = [[#zero; #pairs]; #ns];));
     CondensingCode {
         unrolled: false,
+        sums_hessian: l.sums_hessian,
         init,
         per_solve: quote! {
             #start_code

@@ -32,15 +32,24 @@ impl Costs {
         let zero = quote!(<T as #real>::ZERO);
         let t = |v: f64| constant(&quote!(T), v);
         let term = |term: &crate::condense::Term| {
-            let (o, c) = (term.observed, term.column);
+            let (o, c) = (term.right.observed, term.right.column);
             let (w, w2) = (t(term.weight), t(2.0 * term.weight));
-            (
-                quote! {
+            let derivative = {
+                let a = term.left.observed;
+                quote!(dy[#a] += #w2 * (obs[#o] - reference.track[k][#c]);)
+            };
+            if term.left == term.right {
+                let value = quote! {
                     let e = obs[#o] - reference.track[k][#c];
                     cost += #w * e * e;
-                },
-                quote!(dy[#o] += #w2 * (obs[#o] - reference.track[k][#c]);),
-            )
+                };
+                return (value, derivative);
+            }
+            let (a, ca) = (term.left.observed, term.left.column);
+            let value = quote! {
+                cost += #w * (obs[#a] - reference.track[k][#ca]) * (obs[#o] - reference.track[k][#c]);
+            };
+            (value, derivative)
         };
         let (mut stage, mut stage_derivative): (TokenStream, TokenStream) =
             layout.track.iter().map(term).unzip();

@@ -130,9 +130,14 @@ impl KernelCode<'_> {
             defaults.extend(quote!(offset: [#zero; #nsoft],));
         }
         if !self.cond.unrolled {
-            fields
-                .extend(quote!(sens: [[T; #nuc]; #ns], hsum: [[T; #nuc]; #nuc], gsum: [T; #nuc],));
-            defaults.extend(quote!(sens: [[#zero; #nuc]; #ns], hsum: [[#zero; #nuc]; #nuc], gsum: [#zero; #nuc],));
+            fields.extend(quote!(sens: [[T; #nuc]; #ns],));
+            defaults.extend(quote!(sens: [[#zero; #nuc]; #ns],));
+            if self.cond.sums_hessian {
+                fields.extend(quote!(hsum: [[T; #nuc]; #nuc],));
+                defaults.extend(quote!(hsum: [[#zero; #nuc]; #nuc],));
+            }
+            fields.extend(quote!(gsum: [T; #nuc],));
+            defaults.extend(quote!(gsum: [#zero; #nuc],));
             if layout.exact_hessian {
                 let pairs = layout.move_pairs();
                 fields.extend(quote!(curv: [[T; #pairs]; #ns],));

@@ -53,6 +53,22 @@ pub fn controller(model: &Model, c: &Condensed) -> TokenStream {
             }
         }
     };
+    // The continuous dynamics, for the witness to hold over the sample its own way.
+    let derivative = matches!(
+        model.discretization,
+        crate::model::Discretization::Zoh { .. }
+    )
+    .then(|| {
+        let (ns, nu, np) = (layout.ns, layout.nu, functions.params);
+        quote! {
+            fn derivative_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], dx: &mut [S]) {
+                let x: [S; #ns] = ::core::array::from_fn(|i| x[i]);
+                let u: [S; #nu] = ::core::array::from_fn(|i| u[i]);
+                let p: [S; #np] = ::core::array::from_fn(|i| p[i]);
+                dx.copy_from_slice(&#name::dynamics(&x, &u, &p));
+            }
+        }
+    });
     let solver = solver::solver(model, c);
     let (solver_fields, solver_types, solver_impl) = (&solver.fields, &solver.types, &solver.items);
     let (record_types, record_impls) = (&records.types, &records.impls);
@@ -115,6 +131,8 @@ pub fn controller(model: &Model, c: &Condensed) -> TokenStream {
                 y.copy_from_slice(&#name::outputs(&x, &p));
             }
 
+            #derivative
+
             fn penalty<S: ::mpc_runtime::Scalar>(j: usize, x: &[S], p: &[S], entry: &[S]) -> S {
                 let x: [S; #ns] = ::core::array::from_fn(|i| x[i]);
                 let p: [S; #np] = ::core::array::from_fn(|i| p[i]);
@@ -150,12 +168,17 @@ fn description(model: &Model, layout: &Layout) -> TokenStream {
             quote!(#rt::Limit::Runtime { index: #index, negated: #negated })
         }
     };
+    // The weight matrix's diagonal, then its nonzero entries off it, as `Layout`'s terms.
     let weighted = |t: &Option<crate::model::Tracking>| {
         let items = t.iter().flat_map(|t| {
-            t.targets.iter().zip(&t.weights).map(|(q, w)| {
-                let q = quantity(q);
-                quote!((#q, #w))
-            })
+            let q = &t.targets;
+            (0..q.len())
+                .flat_map(move |a| (0..q.len()).map(move |b| (a, b)))
+                .filter(|&(a, b)| a == b || t.weights[a][b] != 0.0)
+                .map(|(a, b)| {
+                    let (left, right, w) = (quantity(&q[a]), quantity(&q[b]), t.weights[a][b]);
+                    quote!((#left, #right, #w))
+                })
         });
         quote!(&[ #( #items ),* ])
     };
@@ -171,7 +194,21 @@ fn description(model: &Model, layout: &Layout) -> TokenStream {
     let mode = mode(&model.mode);
     let (states, inputs) = (strings(&model.states), strings(&model.inputs));
     let (params, outputs) = (strings(&scalars), strings(&outputs));
-    let (track, terminal) = (weighted(&model.cost.track), weighted(&model.cost.terminal));
+    let track = weighted(&model.cost.track);
+    // The witness computes its own LQR weight from the operating point.
+    let (terminal, terminal_lqr) = match &model.cost.terminal_lqr {
+        Some(point) => {
+            let (x, u) = (&point.state, &point.input);
+            let point =
+                quote!(#rt::OperatingPoint { state: &[ #( #x ),* ], input: &[ #( #u ),* ] });
+            (quote!(&[]), quote!(Some(#point)))
+        }
+        None => (weighted(&model.cost.terminal), quote!(None)),
+    };
+    let zero_order_hold = match model.discretization {
+        crate::model::Discretization::Zoh { dt, .. } => quote!(Some(#dt)),
+        _ => quote!(None),
+    };
     let (iw, rw) = (&layout.input_weight, &layout.rate_weight);
     let penalties = model.penalties.iter().map(|p| match &p.over {
         Some((k, _)) => quote!(Some(#k)),
@@ -194,6 +231,8 @@ fn description(model: &Model, layout: &Layout) -> TokenStream {
             reference: &[ #( #reference ),* ],
             track: #track,
             terminal: #terminal,
+            terminal_lqr: #terminal_lqr,
+            zero_order_hold: #zero_order_hold,
             input_weight: &[ #( #iw ),* ],
             input_rate_weight: &[ #( #rw ),* ],
             bounds: &[ #( #bounds ),* ],

@@ -199,6 +199,78 @@ pub(super) fn weights(
     }
 }
 
+/// A full weight matrix is `n x n` over its `n` targets, finite, symmetric and positive
+/// semidefinite (its smallest eigenvalue at least `-1e-12` of its largest entry, rounding
+/// of a semidefinite matrix typed in decimals). The matrix, or zeros after an error.
+pub(super) fn weight_matrix(
+    rows: &[Vec<(f64, Span)>],
+    span: Span,
+    n: usize,
+    errors: &mut Errors,
+) -> Vec<Vec<f64>> {
+    let zeros = vec![vec![0.0; n]; n];
+    let shape = format!("a weight matrix over {n} tracked quantities is {n} rows of {n}");
+    if rows.len() != n {
+        let message = format!("{shape}: this one has {} rows", rows.len());
+        errors.push(span, message);
+        return zeros;
+    }
+    if let Some((i, r)) = rows.iter().enumerate().find(|(_, r)| r.len() != n) {
+        let at = r.first().map_or(span, |x| x.1);
+        let message = format!("{shape}: row {} has {} entries", i + 1, r.len());
+        errors.push(at, message);
+        return zeros;
+    }
+    let mut bad = false;
+    for (v, s) in rows.iter().flatten() {
+        if !v.is_finite() {
+            errors.push(*s, "weights must be finite");
+            bad = true;
+        }
+    }
+    if bad {
+        return zeros;
+    }
+    let w: Vec<Vec<f64>> = rows
+        .iter()
+        .map(|r| r.iter().map(|x| x.0).collect())
+        .collect();
+    let largest = w.iter().flatten().fold(0.0f64, |m, x| m.max(x.abs()));
+    for i in 0..n {
+        for j in 0..i {
+            if (w[i][j] - w[j][i]).abs() > 1e-12 * largest {
+                errors.push(
+                    rows[i][j].1,
+                    format!(
+                        "a weight matrix is symmetric: row {} column {} is {}, row {} column {} \
+                         is {}",
+                        i + 1,
+                        j + 1,
+                        w[i][j],
+                        j + 1,
+                        i + 1,
+                        w[j][i]
+                    ),
+                );
+                return zeros;
+            }
+        }
+    }
+    let matrix = crate::linalg::Matrix::from_fn(n, n, |i, j| w[i][j]);
+    let lowest = crate::linalg::symmetric_eigenvalues(&matrix)[0];
+    if lowest < -1e-12 * largest {
+        errors.push(
+            span,
+            format!(
+                "a weight matrix is positive semidefinite: this one has the eigenvalue \
+                 {lowest:.3e}, so the cost would reward some deviations"
+            ),
+        );
+        return zeros;
+    }
+    w
+}
+
 /// A bound's constant limits are in order.
 pub(super) fn limits_ordered(
     lower: Option<f64>,

@@ -1,6 +1,7 @@
 //! The model's equations as nodes of a symbolic graph: compile-time parameters folded,
 //! `let`s shared, the continuous dynamics discretised.
 
+use crate::linalg::Matrix;
 use crate::parse::{BinOp, Expr};
 use crate::symbolic::{self, Binary, Graph, Id, Unary};
 
@@ -29,6 +30,13 @@ pub struct Lowered {
     pub penalties: Vec<(Id, Vec<Id>)>,
 }
 
+impl Lowered {
+    /// The graph inputs the Jacobians are taken in: the states, then the inputs.
+    pub fn variables(&self) -> Vec<Id> {
+        self.states.iter().chain(&self.inputs).copied().collect()
+    }
+}
+
 impl Model {
     /// Builds the graph: inputs are the states, then the inputs, then the scalar run-time
     /// parameters, in declaration order, then each penalty's entry fields.
@@ -40,14 +48,15 @@ impl Model {
         let runtime: Vec<Id> = (0..scalars).map(|_| g.input()).collect();
         let rhs = self.right_hand_side(&mut g, &states, &inputs, &runtime);
         let f = |g: &mut Graph, x: &[Id], u: &[Id]| self.right_hand_side(g, x, u, &runtime);
-        let next = match self.discretization {
+        let next = match &self.discretization {
             Discretization::Discrete => rhs.clone(),
             Discretization::Euler { dt, substeps } => {
-                symbolic::euler(&mut g, &f, &states, &inputs, dt, substeps)
+                symbolic::euler(&mut g, &f, &states, &inputs, *dt, *substeps)
             }
             Discretization::Rk4 { dt, substeps } => {
-                symbolic::rk4(&mut g, &f, &states, &inputs, dt, substeps)
+                symbolic::rk4(&mut g, &f, &states, &inputs, *dt, *substeps)
             }
+            Discretization::Zoh { map, .. } => affine(&mut g, map, &states, &inputs),
         };
         let lets = self.lower_lets(&mut g, &states, &inputs, &runtime);
         let env = Env {
@@ -93,7 +102,7 @@ impl Model {
     }
 
     /// The declared right-hand sides at the given state, input and parameter nodes.
-    fn right_hand_side(&self, g: &mut Graph, x: &[Id], u: &[Id], p: &[Id]) -> Vec<Id> {
+    pub(super) fn right_hand_side(&self, g: &mut Graph, x: &[Id], u: &[Id], p: &[Id]) -> Vec<Id> {
         let lets = self.lower_lets(g, x, u, p);
         let env = Env {
             states: x,
@@ -122,6 +131,23 @@ impl Model {
         }
         lets
     }
+}
+
+/// `x+ = A_d x + B_d u + c_d` from `map = [A_d, B_d, c_d]`, its zero entries left out.
+fn affine(g: &mut Graph, map: &Matrix, x: &[Id], u: &[Id]) -> Vec<Id> {
+    let vars: Vec<Id> = x.iter().chain(u).copied().collect();
+    (0..map.rows())
+        .map(|i| {
+            let mut acc = g.constant(map[(i, vars.len())]);
+            for (j, v) in vars.iter().enumerate() {
+                if map[(i, j)] != 0.0 {
+                    let t = g.scale(map[(i, j)], *v);
+                    acc = g.add(acc, t);
+                }
+            }
+            acc
+        })
+        .collect()
 }
 
 /// The nodes names stand for while lowering.

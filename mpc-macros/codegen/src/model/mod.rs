@@ -3,6 +3,7 @@
 //! and how to fix it; all mistakes of a specification are reported together.
 
 mod check;
+mod linear;
 mod lower;
 mod mode;
 mod sections;
@@ -15,6 +16,7 @@ pub(crate) use lower::lower_expr;
 use proc_macro2::Span;
 use syn::{Attribute, Ident, Visibility};
 
+use crate::linalg::Matrix;
 use crate::parse::{self, CostTerm, Equation, Expr, Section, Setting, Spec};
 
 pub use mpc_runtime::mpc::{Bound, Hessian, Limit, Mode, Quantity, WarmStart};
@@ -42,7 +44,7 @@ pub enum Symbol {
 }
 
 /// How the dynamics become a discrete map.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub enum Discretization {
     /// The equations give `x+` directly.
     Discrete,
@@ -60,24 +62,47 @@ pub enum Discretization {
         /// Steps of `dt / substeps` per sample.
         substeps: usize,
     },
+    /// The exact zero-order hold of a linear model with constant coefficients.
+    Zoh {
+        /// Sample time.
+        dt: f64,
+        /// `[A_d, B_d, c_d]`, `ns x (ns + nu + 1)`: `x+ = A_d x + B_d u + c_d`.
+        map: Matrix,
+    },
 }
 
-/// A weighted least-squares term.
+/// A weighted least-squares term: `e' W e` with `e` the targets' residuals.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Tracking {
     /// The tracked quantities (states or outputs).
     pub targets: Vec<Quantity>,
-    /// One weight per target.
-    pub weights: Vec<f64>,
+    /// The weight matrix over the targets, row by row (diagonal for `diag` and a number),
+    /// symmetric positive semidefinite.
+    pub weights: Vec<Vec<f64>>,
+}
+
+/// Where the LQR terminal cost is linearised (`terminal lqr(..)`).
+#[derive(Clone, Debug)]
+pub struct OperatingPoint {
+    /// The states (0 where not given).
+    pub state: Vec<f64>,
+    /// The inputs (0 where not given).
+    pub input: Vec<f64>,
+    /// Whether a point was written (a nonlinear model needs one).
+    pub declared: bool,
+    /// Where `lqr` was written.
+    pub span: Span,
 }
 
 /// The cost.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default)]
 pub struct Cost {
     /// Stage tracking of `x_1 .. x_Np` against reference rows `1 .. Np`.
     pub track: Option<Tracking>,
-    /// Extra weight on `x_Np`.
+    /// Extra weight on `x_Np` (for `terminal lqr`, the computed `P - C'QC` over the states).
     pub terminal: Option<Tracking>,
+    /// `terminal lqr`: the operating point of its linearisation.
+    pub terminal_lqr: Option<OperatingPoint>,
     /// Weight per input, once per control move.
     pub input: Option<Vec<f64>>,
     /// Weight per input on increments.
@@ -298,6 +323,10 @@ impl Model {
             for p in penalties {
                 model.add_penalty(p, &mut errors);
             }
+        }
+        // The Riccati equation needs the whole model, and a model without mistakes so far.
+        if model.cost.terminal_lqr.is_some() && errors.0.is_none() {
+            model.set_lqr_terminal(&mut errors);
         }
         for c in constraints {
             model.add_constraint(c, &mut errors);

@@ -89,6 +89,10 @@ impl Model {
                             dt_written = true;
                             errors.push(o.value.span, "the step `dt` must be positive");
                         }
+                        "substeps" if method == "zoh" => errors.push(
+                            o.name.span(),
+                            "`zoh` is exact over the sample: it takes no `substeps`",
+                        ),
                         "substeps" if o.value.value >= 1.0 && o.value.value.fract() == 0.0 => {
                             substeps = o.value.value as usize
                         }
@@ -112,10 +116,22 @@ impl Model {
                 self.discretization = match method.to_string().as_str() {
                     "euler" => Discretization::Euler { dt, substeps },
                     "rk4" => Discretization::Rk4 { dt, substeps },
+                    // The hold needs the equations to resolve before it lowers them.
+                    "zoh" if errors.0.is_some() => Discretization::Discrete,
+                    "zoh" => match self.zero_order_hold(dt) {
+                        Ok(map) => Discretization::Zoh { dt, map },
+                        Err(message) => {
+                            errors.push(method.span(), message);
+                            Discretization::Discrete
+                        }
+                    },
                     other => {
                         errors.push(
                             method.span(),
-                            format!("unknown method `{other}`: use `euler` or `rk4`"),
+                            format!(
+                                "unknown method `{other}`: use `euler`, `rk4` or, for a \
+                                 linear model, `zoh`"
+                            ),
                         );
                         Discretization::Discrete
                     }
@@ -163,6 +179,7 @@ impl Model {
         self.control = nc.min(np);
     }
 
+    /// A diagonal's weights (`input`, `input_rate`): one per input.
     fn weights(
         &self,
         w: &Weights,
@@ -170,21 +187,64 @@ impl Model {
         what: (&str, &str),
         errors: &mut Errors,
     ) -> Vec<f64> {
-        let (values, span) = match w {
-            Weights::Uniform(n) => (vec![n.value; expected], n.span),
-            Weights::Diagonal(v, span) => (v.iter().map(|n| n.value).collect(), *span),
-        };
-        let spans: Vec<(f64, Span)> = match w {
-            Weights::Uniform(n) => values.iter().map(|v| (*v, n.span)).collect(),
-            Weights::Diagonal(list, _) => list.iter().map(|n| (n.value, n.span)).collect(),
+        let (spans, span): (Vec<(f64, Span)>, Span) = match w {
+            Weights::Uniform(n) => (vec![(n.value, n.span); expected], n.span),
+            Weights::Diagonal(list, span) => {
+                (list.iter().map(|n| (n.value, n.span)).collect(), *span)
+            }
+            Weights::Matrix(_, span) => {
+                errors.push(
+                    *span,
+                    "input weights are one per input: write `diag(w1, w2, ...)` or a number",
+                );
+                return vec![0.0; expected];
+            }
+            // Read by `read_lqr` before any weights are.
+            Weights::Lqr(_) => return vec![0.0; expected],
         };
         check::weights(&spans, span, expected, what, errors);
-        values
+        spans.iter().map(|(v, _)| *v).collect()
+    }
+
+    /// A tracking term's weight matrix over its `n` targets: the diagonal of `diag` and a
+    /// number, or the full matrix, checked symmetric positive semidefinite.
+    fn weight_matrix(&self, w: &Weights, n: usize, errors: &mut Errors) -> Vec<Vec<f64>> {
+        let Weights::Matrix(rows, span) = w else {
+            let d = self.weights(w, n, ("tracked quantity", "tracked quantities"), errors);
+            // A diagonal of the wrong length is reported; its matrix is not used.
+            let entry = |i: usize, j: usize| {
+                if i == j {
+                    d.get(i).copied().unwrap_or(0.0)
+                } else {
+                    0.0
+                }
+            };
+            let diagonal = |i: usize| (0..n).map(|j| entry(i, j)).collect();
+            return (0..n).map(diagonal).collect();
+        };
+        let rows: Vec<Vec<(f64, Span)>> = rows
+            .iter()
+            .map(|r| r.iter().map(|x| (x.value, x.span)).collect())
+            .collect();
+        check::weight_matrix(&rows, *span, n, errors)
     }
 
     pub(super) fn set_cost(&mut self, terms: Vec<CostTerm>, errors: &mut Errors) {
+        let mut seen: Vec<String> = Vec::new();
         for t in terms {
             let kind = t.kind.to_string();
+            if seen.contains(&kind) {
+                errors.push(
+                    t.kind.span(),
+                    format!("a second `{kind}` term: merge it into the first"),
+                );
+                continue;
+            }
+            seen.push(kind.clone());
+            if let Weights::Lqr(point) = &t.weights {
+                self.read_lqr(&t, point, errors);
+                continue;
+            }
             match kind.as_str() {
                 "track" | "terminal" => {
                     let Some(targets) = &t.targets else {
@@ -198,7 +258,7 @@ impl Model {
                             None => errors.push(n.span(), format!("`{n}` is not a state or an output: only those can be tracked")),
                         }
                     }
-                    let weights = self.weights(&t.weights, targets.len(), ("tracked quantity", "tracked quantities"), errors);
+                    let weights = self.weight_matrix(&t.weights, targets.len(), errors);
                     let tracking = Some(Tracking { targets: q, weights });
                     if kind == "track" {
                         self.cost.track = tracking;
@@ -224,6 +284,51 @@ impl Model {
                 ),
             }
         }
+    }
+
+    /// `terminal lqr(name = value, ...)`: the operating point, states and inputs by name.
+    fn read_lqr(&mut self, t: &CostTerm, point: &[Setting], errors: &mut Errors) {
+        if t.kind != "terminal" {
+            errors.push(
+                t.weight_keyword.span(),
+                format!(
+                    "`lqr` is a terminal cost: write `terminal lqr;`, and weights for `{}`",
+                    t.kind
+                ),
+            );
+            return;
+        }
+        if let Some(targets) = &t.targets {
+            let span = targets.first().map_or(t.kind.span(), |n| n.span());
+            errors.push(span, "`terminal lqr` weighs every state: drop the list");
+        }
+        let mut state = vec![0.0; self.states.len()];
+        let mut input = vec![0.0; self.inputs.len()];
+        let mut given: Vec<&Ident> = Vec::new();
+        for s in point {
+            if given.contains(&&s.name) {
+                errors.push(s.name.span(), format!("`{}` is given twice", s.name));
+            }
+            given.push(&s.name);
+            let v = s.value.value;
+            if !v.is_finite() {
+                errors.push(
+                    s.value.span,
+                    "the operating point's values are finite numbers",
+                );
+            }
+            match self.resolve(&s.name) {
+                Some(Symbol::State(k)) => state[k] = v,
+                Some(Symbol::Input(k)) => input[k] = v,
+                _ => errors.push(s.name.span(), format!("`{}` is not a state or an input: the operating point gives states and inputs (0 where not given)", s.name)),
+            }
+        }
+        self.cost.terminal_lqr = Some(super::OperatingPoint {
+            state,
+            input,
+            declared: !point.is_empty(),
+            span: t.weight_keyword.span(),
+        });
     }
 
     pub(super) fn add_penalty(&mut self, p: parse::Penalty, errors: &mut Errors) {

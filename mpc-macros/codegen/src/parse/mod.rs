@@ -25,9 +25,13 @@
 //! option      = Ident "=" number | "hessian" "=" ( "exact" | "gauss_newton" )   (sqp only)
 //!             | "warm_start" "=" ( "shift" | "previous" )                     (ltv, rti, sqp)
 //! term        = Ident [ "[" names "]" ] "weight" weights ";"   (track, terminal, input, ...)
+//!             | "terminal" "lqr" [ "(" Ident "=" number { "," Ident "=" number } ")" ] ";"
+//!                           (the LQR cost beyond the horizon, at an operating point)
 //!             | "penalty" [ "for" Ident "in" Ident ] ":" expr ";"
 //!                           (a stage penalty on x_1..x_Np, summed over an array's entries)
 //! weights     = "diag" "(" number { "," number } ")" | number
+//!             | "[" row { "," row } "]"      (a full symmetric matrix, row by row)
+//! row         = "[" number { "," number } "]"
 //! constraint  = operands { "<=" operands } [ "soft" "(" number ")" ] ";"
 //! operands    = operand { "," operand }
 //! operand     = number | [ "-" ] Ident | Ident "(" names ")"    (e.g. rate(f1, f2))
@@ -105,14 +109,14 @@ pub struct Equation {
     pub expr: Expr,
 }
 
-/// A cost term: `track [x, y] weight diag(1, 2);`, `input weight 0.01;`, ...
+/// A cost term: `track [x, y] weight diag(1, 2);`, `input weight 0.01;`, `terminal lqr;`
 #[derive(Clone, Debug)]
 pub struct CostTerm {
     /// What kind of term (`track`, `terminal`, `input`, `input_rate`, ...).
     pub kind: Ident,
     /// The quantities it applies to, if listed.
     pub targets: Option<Vec<Ident>>,
-    /// The `weight` keyword.
+    /// The `weight` keyword, or `lqr`.
     pub weight_keyword: Ident,
     /// The weights.
     pub weights: Weights,
@@ -129,13 +133,18 @@ pub struct Penalty {
     pub expr: Expr,
 }
 
-/// Weights: a diagonal, or one number for all.
+/// Weights: a diagonal, one number for all, a full matrix, or the LQR cost.
 #[derive(Clone, Debug)]
 pub enum Weights {
     /// `diag(w1, w2, ...)`, with the span of `diag`.
     Diagonal(Vec<Number>, Span),
     /// `w`.
     Uniform(Number),
+    /// `[[w11, w12], [w21, w22]]`, row by row, with the span of the outer brackets.
+    Matrix(Vec<Vec<Number>>, Span),
+    /// `lqr` or `lqr(x = 0, u = 0)`: the solution of the Riccati equation, linearised at the
+    /// operating point given (names not given are 0).
+    Lqr(Vec<Setting>),
 }
 
 /// One operand of a constraint chain.
@@ -369,13 +378,7 @@ fn parse_section(input: ParseStream) -> syn::Result<Section> {
         }
         "solver" => {
             let mode: Ident = input.parse()?;
-            let options = if input.peek(syn::token::Paren) {
-                let content;
-                parenthesized!(content in input);
-                terminated(&content, parse_setting)?
-            } else {
-                Vec::new()
-            };
+            let options = optional_settings(input)?;
             input.parse::<Token![;]>()?;
             Section::Solver {
                 keyword,
@@ -436,6 +439,16 @@ fn parse_setting(input: ParseStream) -> syn::Result<Setting> {
         },
         word: None,
     })
+}
+
+/// `(name = value, ...)` if present, else no settings.
+fn optional_settings(input: ParseStream) -> syn::Result<Vec<Setting>> {
+    if !input.peek(syn::token::Paren) {
+        return Ok(Vec::new());
+    }
+    let content;
+    parenthesized!(content in input);
+    terminated(&content, parse_setting)
 }
 
 fn parse_runtime(input: ParseStream) -> syn::Result<RuntimeParam> {
@@ -511,31 +524,37 @@ fn parse_cost_term(input: ParseStream) -> syn::Result<CostTerm> {
     let weight_keyword: Ident = input
         .parse()
         .map_err(|e| syn::Error::new(e.span(), "expected `weight` and the weights"))?;
+    if weight_keyword == "lqr" {
+        let point = optional_settings(input)?;
+        input.parse::<Token![;]>()?;
+        return Ok(CostTerm {
+            kind,
+            targets,
+            weight_keyword,
+            weights: Weights::Lqr(point),
+        });
+    }
     if weight_keyword != "weight" {
         return Err(syn::Error::new(
             weight_keyword.span(),
-            "expected `weight` and the weights",
+            "expected `weight` and the weights, or `lqr` after `terminal`",
         ));
     }
-    let weights =
-        if input.peek(Ident) {
-            let diag: Ident = input.parse()?;
-            if diag != "diag" {
-                return Err(syn::Error::new(
-                    diag.span(),
-                    "expected `diag(w1, w2, ...)` or a number",
-                ));
-            }
-            let content;
-            parenthesized!(content in input);
-            let weights = terminated(&content, parse_number)
-                .map_err(|e| syn::Error::new(e.span(), "weights must be numbers"))?;
-            Weights::Diagonal(weights, diag.span())
-        } else {
-            Weights::Uniform(parse_number(input).map_err(|e| {
-                syn::Error::new(e.span(), "expected `diag(w1, w2, ...)` or a number")
-            })?)
-        };
+    let weights = if input.peek(syn::token::Bracket) {
+        parse_weight_matrix(input)?
+    } else if input.peek(Ident) {
+        let diag: Ident = input.parse()?;
+        if diag != "diag" {
+            return Err(syn::Error::new(diag.span(), MATRIX_FORMS));
+        }
+        let content;
+        parenthesized!(content in input);
+        let weights = terminated(&content, parse_number)
+            .map_err(|e| syn::Error::new(e.span(), "weights must be numbers"))?;
+        Weights::Diagonal(weights, diag.span())
+    } else {
+        Weights::Uniform(parse_number(input).map_err(|e| syn::Error::new(e.span(), MATRIX_FORMS))?)
+    };
     input.parse::<Token![;]>()?;
     Ok(CostTerm {
         kind,
@@ -543,6 +562,25 @@ fn parse_cost_term(input: ParseStream) -> syn::Result<CostTerm> {
         weight_keyword,
         weights,
     })
+}
+
+const MATRIX_FORMS: &str =
+    "expected a number, `diag(w1, w2, ...)` or a full matrix `[[w11, w12], [w21, w22]]`";
+
+/// `[[w11, w12], [w21, w22]]`: rows of numbers.
+fn parse_weight_matrix(input: ParseStream) -> syn::Result<Weights> {
+    let content;
+    let brackets = bracketed!(content in input);
+    let rows = terminated(&content, |row| {
+        if !row.peek(syn::token::Bracket) {
+            return Err(row.error("expected a row `[w1, w2, ...]`: a matrix is a list of rows"));
+        }
+        let numbers;
+        bracketed!(numbers in row);
+        terminated(&numbers, parse_number)
+            .map_err(|e| syn::Error::new(e.span(), "weights must be numbers"))
+    })?;
+    Ok(Weights::Matrix(rows, brackets.span.join()))
 }
 
 fn parse_operand(input: ParseStream) -> syn::Result<Operand> {

@@ -1,0 +1,15 @@
+mpc_macros::mpc! {
+    controller Cart {
+        states { p, v, theta, omega }
+        inputs { f }
+        runtime { d }
+        dynamics continuous { p = v, v = f, theta = omega, omega = 9.81 * theta }
+        discretize zoh(dt = 0.05);
+        horizon { prediction = 10 }
+        cost { track [p, theta] weight diag(1, 10); terminal lqr; input weight 0.1; }
+        constraints { -1 <= f <= 1; }
+        solver qp;
+    }
+}
+
+fn main() {}
