@@ -421,6 +421,7 @@ const _: () = {
             outputs: &[],
             prediction: 15usize,
             control: 2usize,
+            blocks: &[1usize, 14usize],
             reference: &[
                 ::mpc_runtime::mpc::Quantity::State(0usize),
                 ::mpc_runtime::mpc::Quantity::State(1usize),
@@ -447,7 +448,9 @@ const _: () = {
             terminal_lqr: None,
             zero_order_hold: None,
             input_weight: &[0.1f64],
+            input_per_stage: false,
             input_rate_weight: &[0f64],
+            input_rate_between_moves: false,
             bounds: &[
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
@@ -569,7 +572,7 @@ const _: () = {
             let mut finite_model = true;
             self.xbar[0] = state.to_array();
             for k in 0..15usize {
-                let u = moves[k.min(1usize)];
+                let u = moves[k.min(1)];
                 let (next, jac) = AsrReplanner::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
@@ -1229,7 +1232,7 @@ const _: () = {
             for k in 0..15usize {
                 let (next, jac) = AsrReplanner::linearize(
                     &self.xbar[k],
-                    &moves[k.min(1usize)],
+                    &moves[k.min(1)],
                     &p,
                 );
                 self.jac[k] = jac;
@@ -1288,7 +1291,7 @@ const _: () = {
                     [T::constant(0.0)],
                     [T::constant(0.05)],
                 ];
-                let m = k.min(1usize);
+                let m = k.min(1);
                 for i in 0..1usize {
                     for r in 0..3usize {
                         grad[m * 1usize + i] += b[r][i] * lambda[r];
@@ -1366,7 +1369,7 @@ const _: () = {
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
             for k in 0..15usize {
-                x = AsrReplanner::step(&x, &moves[k.min(1usize)], &p);
+                x = AsrReplanner::step(&x, &moves[k.min(1)], &p);
                 states[k] = x;
                 let obs = AsrReplanner::observed(&x, &p);
                 let e = obs[0usize] - reference.track[k][0usize];

@@ -2541,6 +2541,7 @@ const _: () = {
             outputs: &["heading"],
             prediction: 20usize,
             control: 2usize,
+            blocks: &[1usize, 19usize],
             reference: &[
                 ::mpc_runtime::mpc::Quantity::State(0usize),
                 ::mpc_runtime::mpc::Quantity::State(1usize),
@@ -2567,7 +2568,9 @@ const _: () = {
             terminal_lqr: None,
             zero_order_hold: None,
             input_weight: &[0.01f64, 0.01f64, 0.01f64, 0.01f64],
+            input_per_stage: false,
             input_rate_weight: &[0.1f64, 0.1f64, 0.1f64, 0.1f64],
+            input_rate_between_moves: false,
             bounds: &[
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
@@ -2764,7 +2767,7 @@ const _: () = {
             let mut finite_model = true;
             self.xbar[0] = state.to_array();
             for k in 0..20usize {
-                let u = moves[k.min(1usize)];
+                let u = moves[k.min(1)];
                 let (next, jac) = AsrTracker::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
@@ -3760,7 +3763,7 @@ const _: () = {
             for k in 0..20usize {
                 let (next, jac) = AsrTracker::linearize(
                     &self.xbar[k],
-                    &moves[k.min(1usize)],
+                    &moves[k.min(1)],
                     &p,
                 );
                 self.jac[k] = jac;
@@ -3905,7 +3908,7 @@ const _: () = {
                         self.jac[k][28usize],
                     ],
                 ];
-                let m = k.min(1usize);
+                let m = k.min(1);
                 for i in 0..4usize {
                     for r in 0..5usize {
                         grad[m * 4usize + i] += b[r][i] * lambda[r];
@@ -4093,7 +4096,7 @@ const _: () = {
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 20usize];
             for k in 0..20usize {
-                x = AsrTracker::step(&x, &moves[k.min(1usize)], &p);
+                x = AsrTracker::step(&x, &moves[k.min(1)], &p);
                 states[k] = x;
                 let obs = AsrTracker::observed(&x, &p);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -6933,6 +6936,7 @@ const _: () = {
             outputs: &["heading"],
             prediction: 20usize,
             control: 2usize,
+            blocks: &[1usize, 19usize],
             reference: &[
                 ::mpc_runtime::mpc::Quantity::State(0usize),
                 ::mpc_runtime::mpc::Quantity::State(1usize),
@@ -6959,7 +6963,9 @@ const _: () = {
             terminal_lqr: None,
             zero_order_hold: None,
             input_weight: &[0.01f64, 0.01f64, 0.01f64, 0.01f64],
+            input_per_stage: false,
             input_rate_weight: &[0.1f64, 0.1f64, 0.1f64, 0.1f64],
+            input_rate_between_moves: false,
             bounds: &[
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
@@ -7169,7 +7175,7 @@ const _: () = {
             let mut finite_model = true;
             self.xbar[0] = state.to_array();
             for k in 0..20usize {
-                let u = moves[k.min(1usize)];
+                let u = moves[k.min(1)];
                 let (next, jac) = AsrTrackerUnrolled::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
@@ -10525,7 +10531,7 @@ const _: () = {
             for k in 0..20usize {
                 let (next, jac) = AsrTrackerUnrolled::linearize(
                     &self.xbar[k],
-                    &moves[k.min(1usize)],
+                    &moves[k.min(1)],
                     &p,
                 );
                 self.jac[k] = jac;
@@ -10670,7 +10676,7 @@ const _: () = {
                         self.jac[k][28usize],
                     ],
                 ];
-                let m = k.min(1usize);
+                let m = k.min(1);
                 for i in 0..4usize {
                     for r in 0..5usize {
                         grad[m * 4usize + i] += b[r][i] * lambda[r];
@@ -10858,7 +10864,7 @@ const _: () = {
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 20usize];
             for k in 0..20usize {
-                x = AsrTrackerUnrolled::step(&x, &moves[k.min(1usize)], &p);
+                x = AsrTrackerUnrolled::step(&x, &moves[k.min(1)], &p);
                 states[k] = x;
                 let obs = AsrTrackerUnrolled::observed(&x, &p);
                 let e = obs[0usize] - reference.track[k][0usize];

@@ -2552,6 +2552,7 @@ const _: () = {
             outputs: &[],
             prediction: 20usize,
             control: 2usize,
+            blocks: &[1usize, 19usize],
             reference: &[
                 ::mpc_runtime::mpc::Quantity::State(0usize),
                 ::mpc_runtime::mpc::Quantity::State(1usize),
@@ -2578,7 +2579,9 @@ const _: () = {
             terminal_lqr: None,
             zero_order_hold: None,
             input_weight: &[0.01f64, 0.01f64, 0.01f64, 0.01f64],
+            input_per_stage: false,
             input_rate_weight: &[0f64, 0f64, 0f64, 0f64],
+            input_rate_between_moves: false,
             bounds: &[
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
@@ -2759,7 +2762,7 @@ const _: () = {
             let mut finite_model = true;
             self.xbar[0] = state.to_array();
             for k in 0..20usize {
-                let u = moves[k.min(1usize)];
+                let u = moves[k.min(1)];
                 let (next, jac) = AsrTrackerRti::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
@@ -3715,7 +3718,7 @@ const _: () = {
             for k in 0..20usize {
                 let (next, jac) = AsrTrackerRti::linearize(
                     &self.xbar[k],
-                    &moves[k.min(1usize)],
+                    &moves[k.min(1)],
                     &p,
                 );
                 self.jac[k] = jac;
@@ -3860,7 +3863,7 @@ const _: () = {
                         self.jac[k][28usize],
                     ],
                 ];
-                let m = k.min(1usize);
+                let m = k.min(1);
                 for i in 0..4usize {
                     for r in 0..5usize {
                         grad[m * 4usize + i] += b[r][i] * lambda[r];
@@ -4048,7 +4051,7 @@ const _: () = {
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 20usize];
             for k in 0..20usize {
-                x = AsrTrackerRti::step(&x, &moves[k.min(1usize)], &p);
+                x = AsrTrackerRti::step(&x, &moves[k.min(1)], &p);
                 states[k] = x;
                 let obs = AsrTrackerRti::observed(&x, &p);
                 let e = obs[0usize] - reference.track[k][0usize];

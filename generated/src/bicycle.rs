@@ -499,6 +499,7 @@ const _: () = {
             outputs: &[],
             prediction: 15usize,
             control: 3usize,
+            blocks: &[1usize, 1usize, 13usize],
             reference: &[
                 ::mpc_runtime::mpc::Quantity::State(0usize),
                 ::mpc_runtime::mpc::Quantity::State(1usize),
@@ -531,7 +532,9 @@ const _: () = {
             terminal_lqr: None,
             zero_order_hold: None,
             input_weight: &[0.1f64, 0.5f64],
+            input_per_stage: false,
             input_rate_weight: &[0.1f64, 0.1f64],
+            input_rate_between_moves: false,
             bounds: &[
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
@@ -654,7 +657,7 @@ const _: () = {
             let mut finite_model = true;
             self.xbar[0] = state.to_array();
             for k in 0..15usize {
-                let u = moves[k.min(2usize)];
+                let u = moves[k.min(2)];
                 let (next, jac) = Bicycle::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
@@ -1889,7 +1892,7 @@ const _: () = {
             for k in 0..15usize {
                 let (next, jac) = Bicycle::linearize(
                     &self.xbar[k],
-                    &moves[k.min(2usize)],
+                    &moves[k.min(2)],
                     &p,
                 );
                 self.jac[k] = jac;
@@ -1961,7 +1964,7 @@ const _: () = {
                     [self.jac[k][9usize], self.jac[k][10usize]],
                     [T::constant(0.1), T::constant(0.0)],
                 ];
-                let m = k.min(2usize);
+                let m = k.min(2);
                 for i in 0..2usize {
                     for r in 0..4usize {
                         grad[m * 2usize + i] += b[r][i] * lambda[r];
@@ -2086,7 +2089,7 @@ const _: () = {
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 15usize];
             for k in 0..15usize {
-                x = Bicycle::step(&x, &moves[k.min(2usize)], &p);
+                x = Bicycle::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
                 let obs = Bicycle::observed(&x, &p);
                 let e = obs[0usize] - reference.track[k][0usize];

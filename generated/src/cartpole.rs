@@ -500,6 +500,7 @@ const _: () = {
             outputs: &[],
             prediction: 30usize,
             control: 5usize,
+            blocks: &[1usize, 1usize, 1usize, 1usize, 26usize],
             reference: &[
                 ::mpc_runtime::mpc::Quantity::State(0usize),
                 ::mpc_runtime::mpc::Quantity::State(2usize),
@@ -525,7 +526,9 @@ const _: () = {
             }),
             zero_order_hold: None,
             input_weight: &[0.01f64],
+            input_per_stage: false,
             input_rate_weight: &[0f64],
+            input_rate_between_moves: false,
             bounds: &[
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
@@ -636,7 +639,7 @@ const _: () = {
             let mut finite_model = true;
             self.xbar[0] = state.to_array();
             for k in 0..30usize {
-                let u = moves[k.min(4usize)];
+                let u = moves[k.min(4)];
                 let (next, jac) = Cartpole::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
@@ -1284,7 +1287,7 @@ const _: () = {
             for k in 0..30usize {
                 let (next, jac) = Cartpole::linearize(
                     &self.xbar[k],
-                    &moves[k.min(4usize)],
+                    &moves[k.min(4)],
                     &p,
                 );
                 self.jac[k] = jac;
@@ -1456,7 +1459,7 @@ const _: () = {
                     [self.jac[k][10usize]],
                     [self.jac[k][11usize]],
                 ];
-                let m = k.min(4usize);
+                let m = k.min(4);
                 for i in 0..1usize {
                     for r in 0..4usize {
                         grad[m * 1usize + i] += b[r][i] * lambda[r];
@@ -1555,7 +1558,7 @@ const _: () = {
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize];
             for k in 0..30usize {
-                x = Cartpole::step(&x, &moves[k.min(4usize)], &p);
+                x = Cartpole::step(&x, &moves[k.min(4)], &p);
                 states[k] = x;
                 let obs = Cartpole::observed(&x, &p);
                 let e = obs[0usize] - reference.track[k][0usize];

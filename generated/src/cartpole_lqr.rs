@@ -286,6 +286,11 @@ const _: () = {
             outputs: &[],
             prediction: 20usize,
             control: 20usize,
+            blocks: &[
+                1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize,
+                1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize,
+                1usize, 1usize,
+            ],
             reference: &[
                 ::mpc_runtime::mpc::Quantity::State(0usize),
                 ::mpc_runtime::mpc::Quantity::State(2usize),
@@ -321,7 +326,9 @@ const _: () = {
             }),
             zero_order_hold: Some(0.05f64),
             input_weight: &[0.01f64],
+            input_per_stage: false,
             input_rate_weight: &[0f64],
+            input_rate_between_moves: false,
             bounds: &[
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
@@ -843,7 +850,7 @@ const _: () = {
             let mut finite_model = true;
             self.xbar[0] = state.to_array();
             for k in 0..20usize {
-                let u = moves[k.min(19usize)];
+                let u = moves[k.min(19)];
                 let next = CartpoleLqr::step(&self.xbar[k], &u, &p);
                 let (obs, obs_jac) = CartpoleLqr::observe(&next, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
@@ -2530,7 +2537,7 @@ const _: () = {
             for k in 0..20usize {
                 let (next, jac) = CartpoleLqr::linearize(
                     &self.xbar[k],
-                    &moves[k.min(19usize)],
+                    &moves[k.min(19)],
                     &p,
                 );
                 self.jac[k] = jac;
@@ -2712,7 +2719,7 @@ const _: () = {
                     [T::constant(-0.002511260860753755)],
                     [T::constant(-0.1009016790705056)],
                 ];
-                let m = k.min(19usize);
+                let m = k.min(19);
                 for i in 0..1usize {
                     for r in 0..4usize {
                         grad[m * 1usize + i] += b[r][i] * lambda[r];
@@ -2811,7 +2818,7 @@ const _: () = {
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 20usize];
             for k in 0..20usize {
-                x = CartpoleLqr::step(&x, &moves[k.min(19usize)], &p);
+                x = CartpoleLqr::step(&x, &moves[k.min(19)], &p);
                 states[k] = x;
                 let obs = CartpoleLqr::observed(&x, &p);
                 let e = obs[0usize] - reference.track[k][0usize];

@@ -1590,6 +1590,11 @@ const _: () = {
             outputs: &[],
             prediction: 20usize,
             control: 20usize,
+            blocks: &[
+                1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize,
+                1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize,
+                1usize, 1usize,
+            ],
             reference: &[::mpc_runtime::mpc::Quantity::State(1usize)],
             track: &[
                 (
@@ -1602,7 +1607,9 @@ const _: () = {
             terminal_lqr: None,
             zero_order_hold: None,
             input_weight: &[0f64, 0f64],
+            input_per_stage: false,
             input_rate_weight: &[0.00001f64, 0.00000000025f64],
+            input_rate_between_moves: false,
             bounds: &[
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
@@ -1804,7 +1811,7 @@ const _: () = {
             let mut finite_model = true;
             self.xbar[0] = state.to_array();
             for k in 0..20usize {
-                let u = moves[k.min(19usize)];
+                let u = moves[k.min(19)];
                 let (next, jac) = Cstr::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
@@ -8834,11 +8841,7 @@ const _: () = {
             let mut finite_model = true;
             self.xbar[0] = state.to_array();
             for k in 0..20usize {
-                let (next, jac) = Cstr::linearize(
-                    &self.xbar[k],
-                    &moves[k.min(19usize)],
-                    &p,
-                );
+                let (next, jac) = Cstr::linearize(&self.xbar[k], &moves[k.min(19)], &p);
                 self.jac[k] = jac;
                 let (obs, obs_jac) = Cstr::observe(&next, &p);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -8976,7 +8979,7 @@ const _: () = {
                     [self.jac[k][20usize], self.jac[k][21usize]],
                     [self.jac[k][22usize], self.jac[k][23usize]],
                 ];
-                let m = k.min(19usize);
+                let m = k.min(19);
                 for i in 0..2usize {
                     for r in 0..4usize {
                         grad[m * 2usize + i] += b[r][i] * lambda[r];
@@ -9101,7 +9104,7 @@ const _: () = {
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 20usize];
             for k in 0..20usize {
-                x = Cstr::step(&x, &moves[k.min(19usize)], &p);
+                x = Cstr::step(&x, &moves[k.min(19)], &p);
                 states[k] = x;
                 let obs = Cstr::observed(&x, &p);
                 let e = obs[0usize] - reference.track[k][0usize];

@@ -389,6 +389,7 @@ const _: () = {
             outputs: &[],
             prediction: 20usize,
             control: 3usize,
+            blocks: &[1usize, 1usize, 18usize],
             reference: &[
                 ::mpc_runtime::mpc::Quantity::State(0usize),
                 ::mpc_runtime::mpc::Quantity::State(1usize),
@@ -426,7 +427,9 @@ const _: () = {
             terminal_lqr: None,
             zero_order_hold: None,
             input_weight: &[0.001f64, 0.001f64],
+            input_per_stage: false,
             input_rate_weight: &[0.01f64, 0.01f64],
+            input_rate_between_moves: false,
             bounds: &[
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
@@ -561,7 +564,7 @@ const _: () = {
             let mut finite_model = true;
             self.xbar[0] = state.to_array();
             for k in 0..20usize {
-                let u = moves[k.min(2usize)];
+                let u = moves[k.min(2)];
                 let (next, jac) = DiffDrive::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
@@ -1707,7 +1710,7 @@ const _: () = {
             for k in 0..20usize {
                 let (next, jac) = DiffDrive::linearize(
                     &self.xbar[k],
-                    &moves[k.min(2usize)],
+                    &moves[k.min(2)],
                     &p,
                 );
                 self.jac[k] = jac;
@@ -1767,7 +1770,7 @@ const _: () = {
                     [self.jac[k][4usize], self.jac[k][5usize]],
                     [T::constant(-0.01666666666666667), T::constant(0.01666666666666667)],
                 ];
-                let m = k.min(2usize);
+                let m = k.min(2);
                 for i in 0..2usize {
                     for r in 0..3usize {
                         grad[m * 2usize + i] += b[r][i] * lambda[r];
@@ -1871,7 +1874,7 @@ const _: () = {
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 20usize];
             for k in 0..20usize {
-                x = DiffDrive::step(&x, &moves[k.min(2usize)], &p);
+                x = DiffDrive::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
                 let obs = DiffDrive::observed(&x, &p);
                 let e = obs[0usize] - reference.track[k][0usize];

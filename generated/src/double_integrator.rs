@@ -249,6 +249,7 @@ const _: () = {
             outputs: &[],
             prediction: 20usize,
             control: 4usize,
+            blocks: &[1usize, 1usize, 1usize, 17usize],
             reference: &[
                 ::mpc_runtime::mpc::Quantity::State(0usize),
                 ::mpc_runtime::mpc::Quantity::State(1usize),
@@ -275,7 +276,9 @@ const _: () = {
             terminal_lqr: None,
             zero_order_hold: None,
             input_weight: &[0.1f64],
+            input_per_stage: false,
             input_rate_weight: &[0f64],
+            input_rate_between_moves: false,
             bounds: &[
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
@@ -400,7 +403,7 @@ const _: () = {
             let mut finite_model = true;
             self.xbar[0] = state.to_array();
             for k in 0..20usize {
-                let u = moves[k.min(3usize)];
+                let u = moves[k.min(3)];
                 let next = DoubleIntegrator::step(&self.xbar[k], &u, &p);
                 let (obs, obs_jac) = DoubleIntegrator::observe(&next, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
@@ -632,7 +635,7 @@ const _: () = {
             for k in 0..20usize {
                 let (next, jac) = DoubleIntegrator::linearize(
                     &self.xbar[k],
-                    &moves[k.min(3usize)],
+                    &moves[k.min(3)],
                     &p,
                 );
                 self.jac[k] = jac;
@@ -681,7 +684,7 @@ const _: () = {
                     [T::constant(0.005000000000000001)],
                     [T::constant(0.1)],
                 ];
-                let m = k.min(3usize);
+                let m = k.min(3);
                 for i in 0..1usize {
                     for r in 0..2usize {
                         grad[m * 1usize + i] += b[r][i] * lambda[r];
@@ -758,7 +761,7 @@ const _: () = {
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize];
             for k in 0..20usize {
-                x = DoubleIntegrator::step(&x, &moves[k.min(3usize)], &p);
+                x = DoubleIntegrator::step(&x, &moves[k.min(3)], &p);
                 states[k] = x;
                 let obs = DoubleIntegrator::observed(&x, &p);
                 let e = obs[0usize] - reference.track[k][0usize];

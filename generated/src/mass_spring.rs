@@ -268,6 +268,7 @@ const _: () = {
             outputs: &["spring"],
             prediction: 15usize,
             control: 3usize,
+            blocks: &[1usize, 1usize, 13usize],
             reference: &[::mpc_runtime::mpc::Quantity::State(0usize)],
             track: &[
                 (
@@ -280,7 +281,9 @@ const _: () = {
             terminal_lqr: None,
             zero_order_hold: None,
             input_weight: &[0.05f64],
+            input_per_stage: false,
             input_rate_weight: &[0.01f64],
+            input_rate_between_moves: false,
             bounds: &[
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
@@ -579,7 +582,7 @@ const _: () = {
             let mut finite_model = true;
             self.xbar[0] = state.to_array();
             for k in 0..15usize {
-                let u = moves[k.min(2usize)];
+                let u = moves[k.min(2)];
                 let next = MassSpring::step(&self.xbar[k], &u, &p);
                 let (obs, obs_jac) = MassSpring::observe(&next, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
@@ -878,7 +881,7 @@ const _: () = {
             for k in 0..15usize {
                 let (next, jac) = MassSpring::linearize(
                     &self.xbar[k],
-                    &moves[k.min(2usize)],
+                    &moves[k.min(2)],
                     &p,
                 );
                 self.jac[k] = jac;
@@ -945,7 +948,7 @@ const _: () = {
                     [T::constant(0.0006250000000000001)],
                     [T::constant(0.04975)],
                 ];
-                let m = k.min(2usize);
+                let m = k.min(2);
                 for i in 0..1usize {
                     for r in 0..2usize {
                         grad[m * 1usize + i] += b[r][i] * lambda[r];
@@ -1022,7 +1025,7 @@ const _: () = {
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize];
             for k in 0..15usize {
-                x = MassSpring::step(&x, &moves[k.min(2usize)], &p);
+                x = MassSpring::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
                 let obs = MassSpring::observed(&x, &p);
                 let e = obs[0usize] - reference.track[k][0usize];

@@ -275,6 +275,7 @@ const _: () = {
             outputs: &[],
             prediction: 30usize,
             control: 4usize,
+            blocks: &[1usize, 1usize, 1usize, 27usize],
             reference: &[
                 ::mpc_runtime::mpc::Quantity::State(0usize),
                 ::mpc_runtime::mpc::Quantity::State(1usize),
@@ -301,7 +302,9 @@ const _: () = {
             terminal_lqr: None,
             zero_order_hold: None,
             input_weight: &[0.01f64],
+            input_per_stage: false,
             input_rate_weight: &[0.05f64],
+            input_rate_between_moves: false,
             bounds: &[
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
@@ -687,7 +690,7 @@ const _: () = {
             let mut finite_model = true;
             self.xbar[0] = state.to_array();
             for k in 0..30usize {
-                let u = moves[k.min(3usize)];
+                let u = moves[k.min(3)];
                 let next = MassSpringDamper::step(&self.xbar[k], &u, &p);
                 let (obs, obs_jac) = MassSpringDamper::observe(&next, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
@@ -1133,7 +1136,7 @@ const _: () = {
             for k in 0..30usize {
                 let (next, jac) = MassSpringDamper::linearize(
                     &self.xbar[k],
-                    &moves[k.min(3usize)],
+                    &moves[k.min(3)],
                     &p,
                 );
                 self.jac[k] = jac;
@@ -1203,7 +1206,7 @@ const _: () = {
                     [T::constant(0.0012324583333333332)],
                     [T::constant(0.04893153333333333)],
                 ];
-                let m = k.min(3usize);
+                let m = k.min(3);
                 for i in 0..1usize {
                     for r in 0..2usize {
                         grad[m * 1usize + i] += b[r][i] * lambda[r];
@@ -1280,7 +1283,7 @@ const _: () = {
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 30usize];
             for k in 0..30usize {
-                x = MassSpringDamper::step(&x, &moves[k.min(3usize)], &p);
+                x = MassSpringDamper::step(&x, &moves[k.min(3)], &p);
                 states[k] = x;
                 let obs = MassSpringDamper::observed(&x, &p);
                 let e = obs[0usize] - reference.track[k][0usize];

@@ -495,6 +495,7 @@ const _: () = {
             outputs: &[],
             prediction: 15usize,
             control: 3usize,
+            blocks: &[1usize, 1usize, 13usize],
             reference: &[
                 ::mpc_runtime::mpc::Quantity::State(0usize),
                 ::mpc_runtime::mpc::Quantity::State(1usize),
@@ -515,7 +516,9 @@ const _: () = {
             terminal_lqr: None,
             zero_order_hold: None,
             input_weight: &[0.1f64, 0.1f64],
+            input_per_stage: false,
             input_rate_weight: &[0.05f64, 0.05f64],
+            input_rate_between_moves: false,
             bounds: &[
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
@@ -642,7 +645,7 @@ const _: () = {
             let mut finite_model = true;
             self.xbar[0] = state.to_array();
             for k in 0..15usize {
-                let u = moves[k.min(2usize)];
+                let u = moves[k.min(2)];
                 let (next, jac) = ObstacleUnicycle::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
@@ -1803,7 +1806,7 @@ const _: () = {
             for k in 0..15usize {
                 let (next, jac) = ObstacleUnicycle::linearize(
                     &self.xbar[k],
-                    &moves[k.min(2usize)],
+                    &moves[k.min(2)],
                     &p,
                 );
                 self.jac[k] = jac;
@@ -1861,7 +1864,7 @@ const _: () = {
                     [self.jac[k][4usize], self.jac[k][5usize]],
                     [T::constant(0.0), T::constant(0.1)],
                 ];
-                let m = k.min(2usize);
+                let m = k.min(2);
                 for i in 0..2usize {
                     for r in 0..3usize {
                         grad[m * 2usize + i] += b[r][i] * lambda[r];
@@ -1965,7 +1968,7 @@ const _: () = {
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
             for k in 0..15usize {
-                x = ObstacleUnicycle::step(&x, &moves[k.min(2usize)], &p);
+                x = ObstacleUnicycle::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
                 let obs = ObstacleUnicycle::observed(&x, &p);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -2819,6 +2822,7 @@ const _: () = {
             outputs: &[],
             prediction: 15usize,
             control: 3usize,
+            blocks: &[1usize, 1usize, 13usize],
             reference: &[
                 ::mpc_runtime::mpc::Quantity::State(0usize),
                 ::mpc_runtime::mpc::Quantity::State(1usize),
@@ -2839,7 +2843,9 @@ const _: () = {
             terminal_lqr: None,
             zero_order_hold: None,
             input_weight: &[0.1f64, 0.1f64],
+            input_per_stage: false,
             input_rate_weight: &[0.05f64, 0.05f64],
+            input_rate_between_moves: false,
             bounds: &[
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
@@ -2971,7 +2977,7 @@ const _: () = {
             let mut finite_model = true;
             self.xbar[0] = state.to_array();
             for k in 0..15usize {
-                let u = moves[k.min(2usize)];
+                let u = moves[k.min(2)];
                 let (next, jac) = ObstacleUnicycleExact::linearize(
                     &self.xbar[k],
                     &u,
@@ -3924,7 +3930,7 @@ const _: () = {
             for k in 0..15usize {
                 let (next, jac) = ObstacleUnicycleExact::linearize(
                     &self.xbar[k],
-                    &moves[k.min(2usize)],
+                    &moves[k.min(2)],
                     &p,
                 );
                 self.jac[k] = jac;
@@ -3982,7 +3988,7 @@ const _: () = {
                     [self.jac[k][4usize], self.jac[k][5usize]],
                     [T::constant(0.0), T::constant(0.1)],
                 ];
-                let m = k.min(2usize);
+                let m = k.min(2);
                 for i in 0..2usize {
                     for r in 0..3usize {
                         grad[m * 2usize + i] += b[r][i] * lambda[r];
@@ -4086,7 +4092,7 @@ const _: () = {
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
             for k in 0..15usize {
-                x = ObstacleUnicycleExact::step(&x, &moves[k.min(2usize)], &p);
+                x = ObstacleUnicycleExact::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
                 let obs = ObstacleUnicycleExact::observed(&x, &p);
                 let e = obs[0usize] - reference.track[k][0usize];

@@ -688,6 +688,7 @@ const _: () = {
             outputs: &[],
             prediction: 20usize,
             control: 3usize,
+            blocks: &[1usize, 1usize, 18usize],
             reference: &[
                 ::mpc_runtime::mpc::Quantity::State(0usize),
                 ::mpc_runtime::mpc::Quantity::State(1usize),
@@ -733,7 +734,9 @@ const _: () = {
             terminal_lqr: None,
             zero_order_hold: None,
             input_weight: &[0.05f64, 0.05f64],
+            input_per_stage: false,
             input_rate_weight: &[0f64, 0f64],
+            input_rate_between_moves: false,
             bounds: &[
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
@@ -870,7 +873,7 @@ const _: () = {
             let mut finite_model = true;
             self.xbar[0] = state.to_array();
             for k in 0..20usize {
-                let u = moves[k.min(2usize)];
+                let u = moves[k.min(2)];
                 let (next, jac) = Quadrotor::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
@@ -1592,7 +1595,7 @@ const _: () = {
             for k in 0..20usize {
                 let (next, jac) = Quadrotor::linearize(
                     &self.xbar[k],
-                    &moves[k.min(2usize)],
+                    &moves[k.min(2)],
                     &p,
                 );
                 self.jac[k] = jac;
@@ -1724,7 +1727,7 @@ const _: () = {
                     [self.jac[k][14usize], self.jac[k][15usize]],
                     [T::constant(1.875), T::constant(-1.875)],
                 ];
-                let m = k.min(2usize);
+                let m = k.min(2);
                 for i in 0..2usize {
                     for r in 0..6usize {
                         grad[m * 2usize + i] += b[r][i] * lambda[r];
@@ -1873,7 +1876,7 @@ const _: () = {
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 20usize];
             for k in 0..20usize {
-                x = Quadrotor::step(&x, &moves[k.min(2usize)], &p);
+                x = Quadrotor::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
                 let obs = Quadrotor::observed(&x, &p);
                 let e = obs[0usize] - reference.track[k][0usize];

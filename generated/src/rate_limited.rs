@@ -257,6 +257,7 @@ const _: () = {
             outputs: &[],
             prediction: 12usize,
             control: 4usize,
+            blocks: &[1usize, 1usize, 1usize, 9usize],
             reference: &[
                 ::mpc_runtime::mpc::Quantity::State(0usize),
                 ::mpc_runtime::mpc::Quantity::State(1usize),
@@ -277,7 +278,9 @@ const _: () = {
             terminal_lqr: None,
             zero_order_hold: None,
             input_weight: &[0.01f64, 0.01f64],
+            input_per_stage: false,
             input_rate_weight: &[0.1f64, 0.1f64],
+            input_rate_between_moves: false,
             bounds: &[
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
@@ -490,7 +493,7 @@ const _: () = {
             let mut finite_model = true;
             self.xbar[0] = state.to_array();
             for k in 0..12usize {
-                let u = moves[k.min(3usize)];
+                let u = moves[k.min(3)];
                 let next = RateLimited::step(&self.xbar[k], &u, &p);
                 let (obs, obs_jac) = RateLimited::observe(&next, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
@@ -799,7 +802,7 @@ const _: () = {
             for k in 0..12usize {
                 let (next, jac) = RateLimited::linearize(
                     &self.xbar[k],
-                    &moves[k.min(3usize)],
+                    &moves[k.min(3)],
                     &p,
                 );
                 self.jac[k] = jac;
@@ -839,7 +842,7 @@ const _: () = {
                     [T::constant(0.1), T::constant(0.0)],
                     [T::constant(0.0), T::constant(0.1)],
                 ];
-                let m = k.min(3usize);
+                let m = k.min(3);
                 for i in 0..2usize {
                     for r in 0..2usize {
                         grad[m * 2usize + i] += b[r][i] * lambda[r];
@@ -942,7 +945,7 @@ const _: () = {
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 12usize];
             for k in 0..12usize {
-                x = RateLimited::step(&x, &moves[k.min(3usize)], &p);
+                x = RateLimited::step(&x, &moves[k.min(3)], &p);
                 states[k] = x;
                 let obs = RateLimited::observed(&x, &p);
                 let e = obs[0usize] - reference.track[k][0usize];

@@ -266,6 +266,7 @@ const _: () = {
             outputs: &["d2"],
             prediction: 12usize,
             control: 3usize,
+            blocks: &[1usize, 1usize, 10usize],
             reference: &[
                 ::mpc_runtime::mpc::Quantity::State(0usize),
                 ::mpc_runtime::mpc::Quantity::State(1usize),
@@ -286,7 +287,9 @@ const _: () = {
             terminal_lqr: None,
             zero_order_hold: None,
             input_weight: &[0.1f64, 0.1f64],
+            input_per_stage: false,
             input_rate_weight: &[0f64, 0f64],
+            input_rate_between_moves: false,
             bounds: &[
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
@@ -461,7 +464,7 @@ const _: () = {
             let mut finite_model = true;
             self.xbar[0] = state.to_array();
             for k in 0..12usize {
-                let u = moves[k.min(2usize)];
+                let u = moves[k.min(2)];
                 let (next, jac) = SoftCircle::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
@@ -782,7 +785,7 @@ const _: () = {
             for k in 0..12usize {
                 let (next, jac) = SoftCircle::linearize(
                     &self.xbar[k],
-                    &moves[k.min(2usize)],
+                    &moves[k.min(2)],
                     &p,
                 );
                 self.jac[k] = jac;
@@ -833,7 +836,7 @@ const _: () = {
                     [T::constant(0.1), T::constant(0.0)],
                     [T::constant(0.0), T::constant(0.1)],
                 ];
-                let m = k.min(2usize);
+                let m = k.min(2);
                 for i in 0..2usize {
                     for r in 0..2usize {
                         grad[m * 2usize + i] += b[r][i] * lambda[r];
@@ -936,7 +939,7 @@ const _: () = {
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 12usize];
             for k in 0..12usize {
-                x = SoftCircle::step(&x, &moves[k.min(2usize)], &p);
+                x = SoftCircle::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
                 let obs = SoftCircle::observed(&x, &p);
                 let e = obs[0usize] - reference.track[k][0usize];

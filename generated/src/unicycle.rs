@@ -364,6 +364,7 @@ const _: () = {
             outputs: &["px", "py"],
             prediction: 15usize,
             control: 3usize,
+            blocks: &[1usize, 1usize, 13usize],
             reference: &[
                 ::mpc_runtime::mpc::Quantity::Output(0usize),
                 ::mpc_runtime::mpc::Quantity::Output(1usize),
@@ -390,7 +391,9 @@ const _: () = {
             terminal_lqr: None,
             zero_order_hold: None,
             input_weight: &[0.1f64, 0.1f64],
+            input_per_stage: false,
             input_rate_weight: &[0.05f64, 0.05f64],
+            input_rate_between_moves: false,
             bounds: &[
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
@@ -501,7 +504,7 @@ const _: () = {
             let mut finite_model = true;
             self.xbar[0] = state.to_array();
             for k in 0..15usize {
-                let u = moves[k.min(2usize)];
+                let u = moves[k.min(2)];
                 let (next, jac) = Unicycle::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
@@ -1471,7 +1474,7 @@ const _: () = {
             for k in 0..15usize {
                 let (next, jac) = Unicycle::linearize(
                     &self.xbar[k],
-                    &moves[k.min(2usize)],
+                    &moves[k.min(2)],
                     &p,
                 );
                 self.jac[k] = jac;
@@ -1517,7 +1520,7 @@ const _: () = {
                     [self.jac[k][4usize], self.jac[k][5usize]],
                     [T::constant(0.0), T::constant(0.1)],
                 ];
-                let m = k.min(2usize);
+                let m = k.min(2);
                 for i in 0..2usize {
                     for r in 0..3usize {
                         grad[m * 2usize + i] += b[r][i] * lambda[r];
@@ -1621,7 +1624,7 @@ const _: () = {
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
             for k in 0..15usize {
-                x = Unicycle::step(&x, &moves[k.min(2usize)], &p);
+                x = Unicycle::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
                 let obs = Unicycle::observed(&x, &p);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -2244,6 +2247,7 @@ const _: () = {
             outputs: &["px", "py"],
             prediction: 15usize,
             control: 3usize,
+            blocks: &[1usize, 1usize, 13usize],
             reference: &[
                 ::mpc_runtime::mpc::Quantity::Output(0usize),
                 ::mpc_runtime::mpc::Quantity::Output(1usize),
@@ -2270,7 +2274,9 @@ const _: () = {
             terminal_lqr: None,
             zero_order_hold: None,
             input_weight: &[0.1f64, 0.1f64],
+            input_per_stage: false,
             input_rate_weight: &[0.05f64, 0.05f64],
+            input_rate_between_moves: false,
             bounds: &[
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
@@ -2385,7 +2391,7 @@ const _: () = {
             let mut finite_model = true;
             self.xbar[0] = state.to_array();
             for k in 0..15usize {
-                let u = moves[k.min(2usize)];
+                let u = moves[k.min(2)];
                 let (next, jac) = UnicycleLooped::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
@@ -2884,7 +2890,7 @@ const _: () = {
             for k in 0..15usize {
                 let (next, jac) = UnicycleLooped::linearize(
                     &self.xbar[k],
-                    &moves[k.min(2usize)],
+                    &moves[k.min(2)],
                     &p,
                 );
                 self.jac[k] = jac;
@@ -2930,7 +2936,7 @@ const _: () = {
                     [self.jac[k][4usize], self.jac[k][5usize]],
                     [T::constant(0.0), T::constant(0.1)],
                 ];
-                let m = k.min(2usize);
+                let m = k.min(2);
                 for i in 0..2usize {
                     for r in 0..3usize {
                         grad[m * 2usize + i] += b[r][i] * lambda[r];
@@ -3034,7 +3040,7 @@ const _: () = {
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
             for k in 0..15usize {
-                x = UnicycleLooped::step(&x, &moves[k.min(2usize)], &p);
+                x = UnicycleLooped::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
                 let obs = UnicycleLooped::observed(&x, &p);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -3290,6 +3296,3932 @@ const _: () = {
         }
         fn reset(&mut self) {
             UnicycleLooped::reset(self)
+        }
+    }
+};
+
+/// A unicycle steered by its speed and turn rate.
+///
+///The controller's workspace: its QP (8 variables, 6 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`UnicycleBlocked::solve`] allocates nothing.
+#[derive(Clone, Debug)]
+pub struct UnicycleBlocked<T = f64> {
+    solver: ::mpc_runtime::__private::Solver<
+        T,
+        UnicycleBlockedKernels<T>,
+        ::mpc_runtime::qp::DenseQpSolver<T, 8usize, 6usize>,
+        2usize,
+        4usize,
+        8usize,
+        8usize,
+        6usize,
+    >,
+}
+///The states of [`UnicycleBlocked`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct UnicycleBlockedState<S = f64> {
+    ///State `x`.
+    pub x: S,
+    ///State `y`.
+    pub y: S,
+    ///State `theta`.
+    pub theta: S,
+}
+///The inputs of [`UnicycleBlocked`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct UnicycleBlockedInput<S = f64> {
+    ///Input `v`.
+    pub v: S,
+    ///Input `w`.
+    pub w: S,
+}
+///The run-time parameters of [`UnicycleBlocked`], given at each solve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct UnicycleBlockedParams<S = f64> {
+    #[doc(hidden)]
+    pub _scalar: ::core::marker::PhantomData<S>,
+}
+///What [`UnicycleBlocked`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..15`), over the columns `[px, py, theta]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct UnicycleBlockedReference<S = f64> {
+    /// Row `k`: the reference for stage `k + 1`.
+    pub track: [[S; 3usize]; 15usize],
+    /// The input reference of the input weight.
+    pub input: UnicycleBlockedInput<S>,
+    /// The input applied before this step: the increments' starting point.
+    pub previous_input: UnicycleBlockedInput<S>,
+}
+///The answer of [`UnicycleBlocked::solve`].
+pub type UnicycleBlockedStep<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    UnicycleBlockedInput<T>,
+    [UnicycleBlockedState<T>; 15usize],
+    4usize,
+    0usize,
+>;
+///The kernels of [`UnicycleBlocked`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct UnicycleBlockedKernels<T> {
+    xbar: [[T; 3usize]; 16usize],
+    jac: [[T; 6usize]; 15usize],
+    obs: [[T; 3usize]; 15usize],
+    obs_jac: [[T; 2usize]; 15usize],
+}
+#[allow(clippy::all, unused_variables, unused_mut)]
+const _: () = {
+    impl<S: Copy> UnicycleBlockedState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 3usize] {
+            [self.x, self.y, self.theta]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 3usize]) -> Self {
+            Self {
+                x: values[0usize],
+                y: values[1usize],
+                theta: values[2usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize> for UnicycleBlockedState<S> {
+        fn to_array(&self) -> [S; 3usize] {
+            UnicycleBlockedState::to_array(self)
+        }
+        fn from_array(values: [S; 3usize]) -> Self {
+            UnicycleBlockedState::from_array(values)
+        }
+    }
+    impl<S: Copy> UnicycleBlockedInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 2usize] {
+            [self.v, self.w]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 2usize]) -> Self {
+            Self {
+                v: values[0usize],
+                w: values[1usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for UnicycleBlockedInput<S> {
+        fn to_array(&self) -> [S; 2usize] {
+            UnicycleBlockedInput::to_array(self)
+        }
+        fn from_array(values: [S; 2usize]) -> Self {
+            UnicycleBlockedInput::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for UnicycleBlockedParams<S> {
+        fn default() -> Self {
+            Self {
+                _scalar: ::core::marker::PhantomData,
+            }
+        }
+    }
+    impl<S: Copy> UnicycleBlockedParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 0usize] {
+            []
+        }
+    }
+    impl<S: Copy + Default> UnicycleBlockedParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 0usize]) -> Self {
+            Self { ..Default::default() }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> UnicycleBlockedParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for UnicycleBlockedReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 3usize]; 15usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> UnicycleBlockedReference<S> {
+        /// The same reference row at every stage.
+        pub fn constant(row: [S; 3usize]) -> Self {
+            Self {
+                track: [row; 15usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl UnicycleBlocked {
+        /// Number of states.
+        pub const STATES: usize = 3usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 2usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 15usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 4usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 3usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 2usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 0usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 8usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 6usize;
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t6: S = t3 * ::mpc_runtime::Scalar::cos(t2);
+            let t8: S = t3 * ::mpc_runtime::Scalar::sin(t2);
+            [t6, t8, t4]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t14: S = t4 * S::constant(0.025);
+            let t15: S = t2 + t14;
+            let t17: S = t3 * ::mpc_runtime::Scalar::cos(t15);
+            let t19: S = t3 * ::mpc_runtime::Scalar::sin(t15);
+            let t29: S = t4 * S::constant(0.05);
+            let t30: S = t2 + t29;
+            let t53: S = S::constant(0.008333333333333333)
+                * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
+            let t54: S = t2 + t53;
+            let t63: S = t14 + t54;
+            let t65: S = t3 * ::mpc_runtime::Scalar::cos(t63);
+            let t67: S = t3 * ::mpc_runtime::Scalar::sin(t63);
+            let t76: S = t29 + t54;
+            let t86: S = x[0]
+                + (t3 * ::mpc_runtime::Scalar::cos(t30)
+                    + (t3 * ::mpc_runtime::Scalar::cos(t2)
+                        + (t17 + t17) * S::constant(2.0)))
+                    * S::constant(0.008333333333333333)
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::cos(t76)
+                        + (t3 * ::mpc_runtime::Scalar::cos(t54)
+                            + S::constant(2.0) * (t65 + t65)));
+            let t92: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::sin(t30)
+                        + (t3 * ::mpc_runtime::Scalar::sin(t2)
+                            + S::constant(2.0) * (t19 + t19)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::sin(t76)
+                        + (t3 * ::mpc_runtime::Scalar::sin(t54)
+                            + S::constant(2.0) * (t67 + t67)));
+            let t93: S = t53 + t54;
+            [t86, t92, t93]
+        }
+        /// The declared outputs.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+        ) -> [S; 2usize] {
+            let t2: S = x[2];
+            let t96: S = x[0] + ::mpc_runtime::Scalar::cos(t2) * S::constant(0.2);
+            let t98: S = x[1] + ::mpc_runtime::Scalar::sin(t2) * S::constant(0.2);
+            [t96, t98]
+        }
+        ///The step and its Jacobian's 6 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> ([S; 3usize], [S; 6usize]) {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t5: S = ::mpc_runtime::Scalar::cos(t2);
+            let t7: S = ::mpc_runtime::Scalar::sin(t2);
+            let t14: S = t4 * S::constant(0.025);
+            let t15: S = t2 + t14;
+            let t16: S = ::mpc_runtime::Scalar::cos(t15);
+            let t17: S = t3 * t16;
+            let t18: S = ::mpc_runtime::Scalar::sin(t15);
+            let t19: S = t3 * t18;
+            let t29: S = t4 * S::constant(0.05);
+            let t30: S = t2 + t29;
+            let t31: S = ::mpc_runtime::Scalar::cos(t30);
+            let t33: S = ::mpc_runtime::Scalar::sin(t30);
+            let t41: S = (t3 * t31 + (t3 * t5 + (t17 + t17) * S::constant(2.0)))
+                * S::constant(0.008333333333333333);
+            let t53: S = S::constant(0.008333333333333333)
+                * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
+            let t54: S = t2 + t53;
+            let t55: S = ::mpc_runtime::Scalar::cos(t54);
+            let t57: S = ::mpc_runtime::Scalar::sin(t54);
+            let t63: S = t14 + t54;
+            let t64: S = ::mpc_runtime::Scalar::cos(t63);
+            let t65: S = t3 * t64;
+            let t66: S = ::mpc_runtime::Scalar::sin(t63);
+            let t67: S = t3 * t66;
+            let t76: S = t29 + t54;
+            let t77: S = ::mpc_runtime::Scalar::cos(t76);
+            let t79: S = ::mpc_runtime::Scalar::sin(t76);
+            let t85: S = S::constant(0.008333333333333333)
+                * (t3 * t77 + (t3 * t55 + S::constant(2.0) * (t65 + t65)));
+            let t86: S = x[0] + t41 + t85;
+            let t92: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t3 * t33 + (t3 * t7 + S::constant(2.0) * (t19 + t19)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t79 + (t3 * t57 + S::constant(2.0) * (t67 + t67)));
+            let t93: S = t53 + t54;
+            let t104: S = -t18;
+            let t105: S = t3 * t104;
+            let t108: S = -t33;
+            let t115: S = -t57;
+            let t120: S = -t66;
+            let t121: S = t3 * t120;
+            let t128: S = -t79;
+            let t135: S = S::constant(0.008333333333333333)
+                * (t3 * t108 + (t3 * -t7 + S::constant(2.0) * (t105 + t105)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t128 + (t3 * t115 + S::constant(2.0) * (t121 + t121)));
+            let t136: S = t41 + t85;
+            let t170: S = S::constant(0.008333333333333333)
+                * (t31 + (t5 + S::constant(2.0) * (t16 + t16)))
+                + S::constant(0.008333333333333333)
+                    * (t77 + (t55 + S::constant(2.0) * (t64 + t64)));
+            let t176: S = S::constant(0.008333333333333333)
+                * (t33 + (t7 + S::constant(2.0) * (t18 + t18)))
+                + S::constant(0.008333333333333333)
+                    * (t79 + (t57 + S::constant(2.0) * (t66 + t66)));
+            let t178: S = t3 * (S::constant(0.025) * t104);
+            let t179: S = t3 * (S::constant(0.025) * t16);
+            let t209: S = t3 * (t120 * S::constant(0.07500000000000001));
+            let t211: S = t3 * (t64 * S::constant(0.07500000000000001));
+            let t230: S = S::constant(0.008333333333333333)
+                * (t3 * (S::constant(0.05) * t108) + S::constant(2.0) * (t178 + t178))
+                + S::constant(0.008333333333333333)
+                    * (t3 * (t128 * S::constant(0.1))
+                        + (t3 * (S::constant(0.05) * t115)
+                            + S::constant(2.0) * (t209 + t209)));
+            let t236: S = S::constant(0.008333333333333333)
+                * (t3 * (S::constant(0.05) * t31) + S::constant(2.0) * (t179 + t179))
+                + S::constant(0.008333333333333333)
+                    * (t3 * (t77 * S::constant(0.1))
+                        + (t3 * (S::constant(0.05) * t55)
+                            + S::constant(2.0) * (t211 + t211)));
+            ([t86, t92, t93], [t135, t136, t170, t230, t176, t236])
+        }
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+        ) -> ([S; 3usize], [S; 2usize]) {
+            let t2: S = x[2];
+            let t7: S = ::mpc_runtime::Scalar::sin(t2);
+            let t95: S = ::mpc_runtime::Scalar::cos(t2) * S::constant(0.2);
+            let t96: S = x[0] + t95;
+            let t98: S = x[1] + t7 * S::constant(0.2);
+            let t237: S = S::constant(0.2) * -t7;
+            ([t96, t98, t2], [t237, t95])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t96: S = x[0] + ::mpc_runtime::Scalar::cos(t2) * S::constant(0.2);
+            let t98: S = x[1] + ::mpc_runtime::Scalar::sin(t2) * S::constant(0.2);
+            [t96, t98, t2]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for UnicycleBlocked<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "UnicycleBlocked",
+            states: &["x", "y", "theta"],
+            inputs: &["v", "w"],
+            params: &[],
+            outputs: &["px", "py"],
+            prediction: 15usize,
+            control: 4usize,
+            blocks: &[1usize, 2usize, 4usize, 8usize],
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::Output(0usize),
+                ::mpc_runtime::mpc::Quantity::Output(1usize),
+                ::mpc_runtime::mpc::Quantity::State(2usize),
+            ],
+            track: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::Output(0usize),
+                    ::mpc_runtime::mpc::Quantity::Output(0usize),
+                    10f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::Output(1usize),
+                    ::mpc_runtime::mpc::Quantity::Output(1usize),
+                    10f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    0.5f64,
+                ),
+            ],
+            terminal: &[],
+            terminal_lqr: None,
+            zero_order_hold: None,
+            input_weight: &[0.1f64, 0.1f64],
+            input_per_stage: true,
+            input_rate_weight: &[0.05f64, 0.05f64],
+            input_rate_between_moves: true,
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
+                    soft: None,
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-1.5f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
+                    soft: None,
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::MoveRate(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-0.6f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(0.6f64),
+                    soft: None,
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::MoveRate(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-0.6f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(0.6f64),
+                    soft: None,
+                },
+            ],
+            penalties: &[],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Ltv {
+                warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+            },
+        };
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&UnicycleBlocked::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&UnicycleBlocked::outputs(&x, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            panic!("{} has no penalty {j}", "UnicycleBlocked")
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for UnicycleBlockedKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private::Kernels<T, 2usize, 4usize, 8usize, 6usize>
+    for UnicycleBlockedKernels<T> {
+        type State = UnicycleBlockedState<T>;
+        type Reference = UnicycleBlockedReference<T>;
+        type Params = UnicycleBlockedParams<T>;
+        type States = [[T; 3usize]; 15usize];
+        const LINEARIZATION_OPERATIONS: usize = UnicycleBlocked::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = UnicycleBlocked::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = UnicycleBlocked::OBJECTIVE_OPERATIONS;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 6usize>) {
+            for j in 1..4usize {
+                let r = 0usize + (j - 1) * 2usize + 0usize;
+                qp.a[r][j * 2usize + 0usize] = <T as ::mpc_runtime::Real>::ONE;
+                qp.a[r][(j - 1) * 2usize + 0usize] = -<T as ::mpc_runtime::Real>::ONE;
+            }
+            for j in 1..4usize {
+                let r = 0usize + (j - 1) * 2usize + 1usize;
+                qp.a[r][j * 2usize + 1usize] = <T as ::mpc_runtime::Real>::ONE;
+                qp.a[r][(j - 1) * 2usize + 1usize] = -<T as ::mpc_runtime::Real>::ONE;
+            }
+        }
+        fn check(
+            state: &UnicycleBlockedState<T>,
+            reference: &UnicycleBlockedReference<T>,
+            params: &UnicycleBlockedParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 2usize]; 4usize],
+            state: &UnicycleBlockedState<T>,
+            reference: &UnicycleBlockedReference<T>,
+            params: &UnicycleBlockedParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..15usize {
+                let u = moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]];
+                let (next, jac) = UnicycleBlocked::linearize(&self.xbar[k], &u, &p);
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+                let (obs, obs_jac) = UnicycleBlocked::observe(&next, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[2usize] - reference.track[k][2usize];
+                cost += T::constant(0.5) * e * e;
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..4usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { moves[0][0usize] } else { moves[j - 1][0usize] };
+                cost
+                    += [
+                        T::constant(0.1),
+                        T::constant(0.2),
+                        T::constant(0.4),
+                        T::constant(0.8),
+                    ][j] * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..4usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { moves[0][1usize] } else { moves[j - 1][1usize] };
+                cost
+                    += [
+                        T::constant(0.1),
+                        T::constant(0.2),
+                        T::constant(0.4),
+                        T::constant(0.8),
+                    ][j] * e * e + T::constant(0.05) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 6usize>,
+            moves: &[[T; 2usize]; 4usize],
+            reference: &UnicycleBlockedReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c0: T = moves[0][0];
+                let c1: T = moves[0][1];
+                let c2: T = moves[1][0];
+                let c3: T = moves[1][1];
+                let c4: T = moves[2][0];
+                let c5: T = moves[2][1];
+                let c6: T = moves[3][0];
+                let c7: T = moves[3][1];
+                let c8: T = uref[0];
+                let c9: T = uref[1];
+                let c32: T = c2 * T::constant(-0.1);
+                let c36: T = c3 * T::constant(-0.1);
+                let c42: T = c4 * T::constant(-0.1);
+                let c48: T = c5 * T::constant(-0.1);
+                let c66: T = self.jac[0][2];
+                let c67: T = self.jac[0][3];
+                let c68: T = self.jac[0][4];
+                let c69: T = self.jac[0][5];
+                let c80: T = c67 + T::constant(0.1) * self.obs_jac[0][0];
+                let c86: T = c69 + T::constant(0.1) * self.obs_jac[0][1];
+                let c93: T = self.obs[0][0] - reference.track[0][0];
+                let c95: T = c66 * T::constant(20.0);
+                let c98: T = c66 * c95;
+                let c100: T = c80 * T::constant(20.0);
+                let c106: T = self.obs[0][1] - reference.track[0][1];
+                let c107: T = c68 * T::constant(20.0);
+                let c110: T = c68 * c107;
+                let c112: T = c86 * T::constant(20.0);
+                let c126: T = self.jac[1][2];
+                let c127: T = self.jac[1][3];
+                let c128: T = self.jac[1][4];
+                let c129: T = self.jac[1][5];
+                let c139: T = c67 + T::constant(0.1) * self.jac[1][0];
+                let c141: T = c69 + T::constant(0.1) * self.jac[1][1];
+                let c142: T = T::constant(0.1) * self.obs_jac[1][0];
+                let c143: T = c139 + c142;
+                let c144: T = c127 + c142;
+                let c152: T = T::constant(0.1) * self.obs_jac[1][1];
+                let c153: T = c141 + c152;
+                let c154: T = c129 + c152;
+                let c165: T = self.obs[1][0] - reference.track[1][0];
+                let c169: T = T::constant(20.0) * c143;
+                let c176: T = T::constant(20.0) * c126;
+                let c184: T = T::constant(20.0) * c144;
+                let c193: T = self.obs[1][1] - reference.track[1][1];
+                let c197: T = T::constant(20.0) * c153;
+                let c204: T = T::constant(20.0) * c128;
+                let c213: T = T::constant(20.0) * c154;
+                let c225: T = T::constant(0.1)
+                    * (self.obs[1][2] - reference.track[1][2]);
+                let c240: T = self.obs_jac[2][0];
+                let c241: T = self.obs_jac[2][1];
+                let c245: T = T::constant(0.1) * self.jac[2][0];
+                let c246: T = c139 + c245;
+                let c247: T = c126 + self.jac[2][2];
+                let c249: T = self.jac[2][3] + (c127 + c245);
+                let c250: T = T::constant(0.1) * self.jac[2][1];
+                let c251: T = c141 + c250;
+                let c252: T = c128 + self.jac[2][4];
+                let c254: T = self.jac[2][5] + (c129 + c250);
+                let c257: T = c246 + T::constant(0.1) * c240;
+                let c259: T = c249 + c240 * T::constant(0.2);
+                let c268: T = c251 + T::constant(0.1) * c241;
+                let c270: T = c254 + c241 * T::constant(0.2);
+                let c281: T = self.obs[2][0] - reference.track[2][0];
+                let c285: T = T::constant(20.0) * c257;
+                let c292: T = T::constant(20.0) * c247;
+                let c295: T = c66 * c292;
+                let c299: T = c247 * c292;
+                let c301: T = T::constant(20.0) * c259;
+                let c312: T = self.obs[2][1] - reference.track[2][1];
+                let c316: T = T::constant(20.0) * c268;
+                let c323: T = T::constant(20.0) * c252;
+                let c326: T = c68 * c323;
+                let c330: T = c252 * c323;
+                let c332: T = T::constant(20.0) * c270;
+                let c343: T = self.obs[2][2] - reference.track[2][2];
+                let c353: T = self.jac[3][0];
+                let c354: T = self.jac[3][1];
+                let c355: T = self.jac[3][2];
+                let c356: T = self.jac[3][3];
+                let c357: T = self.jac[3][4];
+                let c358: T = self.jac[3][5];
+                let c362: T = self.obs_jac[3][0];
+                let c363: T = self.obs_jac[3][1];
+                let c368: T = c246 + T::constant(0.1) * c353;
+                let c370: T = c249 + T::constant(0.2) * c353;
+                let c372: T = c251 + T::constant(0.1) * c354;
+                let c374: T = c254 + T::constant(0.2) * c354;
+                let c375: T = T::constant(0.1) * c362;
+                let c376: T = c368 + c375;
+                let c378: T = c370 + T::constant(0.2) * c362;
+                let c379: T = c356 + c375;
+                let c390: T = T::constant(0.1) * c363;
+                let c391: T = c372 + c390;
+                let c393: T = c374 + T::constant(0.2) * c363;
+                let c394: T = c358 + c390;
+                let c409: T = self.obs[3][0] - reference.track[3][0];
+                let c413: T = T::constant(20.0) * c376;
+                let c426: T = T::constant(20.0) * c378;
+                let c437: T = T::constant(20.0) * c355;
+                let c447: T = T::constant(20.0) * c379;
+                let c458: T = self.obs[3][1] - reference.track[3][1];
+                let c462: T = T::constant(20.0) * c391;
+                let c475: T = T::constant(20.0) * c393;
+                let c486: T = T::constant(20.0) * c357;
+                let c499: T = T::constant(20.0) * c394;
+                let c514: T = self.obs[3][2] - reference.track[3][2];
+                let c515: T = T::constant(0.1) * c514;
+                let c526: T = self.jac[4][0];
+                let c527: T = self.jac[4][1];
+                let c535: T = self.obs_jac[4][0];
+                let c536: T = self.obs_jac[4][1];
+                let c540: T = T::constant(0.1) * c526;
+                let c541: T = c368 + c540;
+                let c543: T = c370 + T::constant(0.2) * c526;
+                let c544: T = c355 + self.jac[4][2];
+                let c546: T = self.jac[4][3] + (c356 + c540);
+                let c547: T = T::constant(0.1) * c527;
+                let c548: T = c372 + c547;
+                let c550: T = c374 + T::constant(0.2) * c527;
+                let c551: T = c357 + self.jac[4][4];
+                let c553: T = self.jac[4][5] + (c358 + c547);
+                let c555: T = c541 + T::constant(0.1) * c535;
+                let c556: T = T::constant(0.2) * c535;
+                let c557: T = c543 + c556;
+                let c558: T = c546 + c556;
+                let c570: T = c548 + T::constant(0.1) * c536;
+                let c571: T = T::constant(0.2) * c536;
+                let c572: T = c550 + c571;
+                let c573: T = c553 + c571;
+                let c588: T = self.obs[4][0] - reference.track[4][0];
+                let c592: T = T::constant(20.0) * c555;
+                let c605: T = T::constant(20.0) * c557;
+                let c616: T = T::constant(20.0) * c544;
+                let c629: T = T::constant(20.0) * c558;
+                let c644: T = self.obs[4][1] - reference.track[4][1];
+                let c648: T = T::constant(20.0) * c570;
+                let c661: T = T::constant(20.0) * c572;
+                let c672: T = T::constant(20.0) * c551;
+                let c685: T = T::constant(20.0) * c573;
+                let c700: T = self.obs[4][2] - reference.track[4][2];
+                let c704: T = T::constant(0.2) * c700;
+                let c712: T = self.jac[5][0];
+                let c713: T = self.jac[5][1];
+                let c721: T = self.obs_jac[5][0];
+                let c722: T = self.obs_jac[5][1];
+                let c727: T = c541 + T::constant(0.1) * c712;
+                let c728: T = T::constant(0.2) * c712;
+                let c729: T = c543 + c728;
+                let c730: T = c544 + self.jac[5][2];
+                let c732: T = self.jac[5][3] + (c546 + c728);
+                let c734: T = c548 + T::constant(0.1) * c713;
+                let c735: T = T::constant(0.2) * c713;
+                let c736: T = c550 + c735;
+                let c737: T = c551 + self.jac[5][4];
+                let c739: T = self.jac[5][5] + (c553 + c735);
+                let c741: T = c727 + T::constant(0.1) * c721;
+                let c743: T = c729 + T::constant(0.2) * c721;
+                let c745: T = c732 + T::constant(0.30000000000000004) * c721;
+                let c757: T = c734 + T::constant(0.1) * c722;
+                let c759: T = c736 + T::constant(0.2) * c722;
+                let c761: T = c739 + T::constant(0.30000000000000004) * c722;
+                let c776: T = self.obs[5][0] - reference.track[5][0];
+                let c780: T = T::constant(20.0) * c741;
+                let c793: T = T::constant(20.0) * c743;
+                let c804: T = T::constant(20.0) * c730;
+                let c817: T = T::constant(20.0) * c745;
+                let c832: T = self.obs[5][1] - reference.track[5][1];
+                let c836: T = T::constant(20.0) * c757;
+                let c849: T = T::constant(20.0) * c759;
+                let c860: T = T::constant(20.0) * c737;
+                let c873: T = T::constant(20.0) * c761;
+                let c888: T = self.obs[5][2] - reference.track[5][2];
+                let c904: T = self.jac[6][0];
+                let c905: T = self.jac[6][1];
+                let c913: T = self.obs_jac[6][0];
+                let c914: T = self.obs_jac[6][1];
+                let c919: T = c727 + T::constant(0.1) * c904;
+                let c921: T = c729 + T::constant(0.2) * c904;
+                let c922: T = c730 + self.jac[6][2];
+                let c925: T = self.jac[6][3]
+                    + (c732 + T::constant(0.30000000000000004) * c904);
+                let c927: T = c734 + T::constant(0.1) * c905;
+                let c929: T = c736 + T::constant(0.2) * c905;
+                let c930: T = c737 + self.jac[6][4];
+                let c933: T = self.jac[6][5]
+                    + (c739 + T::constant(0.30000000000000004) * c905);
+                let c936: T = c919 + T::constant(0.1) * c913;
+                let c938: T = c921 + T::constant(0.2) * c913;
+                let c940: T = c925 + c913 * T::constant(0.4);
+                let c952: T = c927 + T::constant(0.1) * c914;
+                let c954: T = c929 + T::constant(0.2) * c914;
+                let c956: T = c933 + c914 * T::constant(0.4);
+                let c971: T = self.obs[6][0] - reference.track[6][0];
+                let c975: T = T::constant(20.0) * c936;
+                let c988: T = T::constant(20.0) * c938;
+                let c999: T = T::constant(20.0) * c922;
+                let c1002: T = c66 * c999;
+                let c1006: T = c247 * c999;
+                let c1010: T = c922 * c999;
+                let c1012: T = T::constant(20.0) * c940;
+                let c1027: T = self.obs[6][1] - reference.track[6][1];
+                let c1031: T = T::constant(20.0) * c952;
+                let c1044: T = T::constant(20.0) * c954;
+                let c1055: T = T::constant(20.0) * c930;
+                let c1058: T = c68 * c1055;
+                let c1062: T = c252 * c1055;
+                let c1066: T = c930 * c1055;
+                let c1068: T = T::constant(20.0) * c956;
+                let c1083: T = self.obs[6][2] - reference.track[6][2];
+                let c1098: T = self.jac[7][0];
+                let c1099: T = self.jac[7][1];
+                let c1100: T = self.jac[7][2];
+                let c1101: T = self.jac[7][3];
+                let c1102: T = self.jac[7][4];
+                let c1103: T = self.jac[7][5];
+                let c1107: T = self.obs_jac[7][0];
+                let c1108: T = self.obs_jac[7][1];
+                let c1113: T = c919 + T::constant(0.1) * c1098;
+                let c1115: T = c921 + T::constant(0.2) * c1098;
+                let c1117: T = c925 + T::constant(0.4) * c1098;
+                let c1119: T = c927 + T::constant(0.1) * c1099;
+                let c1121: T = c929 + T::constant(0.2) * c1099;
+                let c1123: T = c933 + T::constant(0.4) * c1099;
+                let c1124: T = T::constant(0.1) * c1107;
+                let c1125: T = c1113 + c1124;
+                let c1127: T = c1115 + T::constant(0.2) * c1107;
+                let c1129: T = c1117 + T::constant(0.4) * c1107;
+                let c1130: T = c1101 + c1124;
+                let c1144: T = T::constant(0.1) * c1108;
+                let c1145: T = c1119 + c1144;
+                let c1147: T = c1121 + T::constant(0.2) * c1108;
+                let c1149: T = c1123 + T::constant(0.4) * c1108;
+                let c1150: T = c1103 + c1144;
+                let c1169: T = self.obs[7][0] - reference.track[7][0];
+                let c1173: T = T::constant(20.0) * c1125;
+                let c1186: T = T::constant(20.0) * c1127;
+                let c1206: T = T::constant(20.0) * c1129;
+                let c1221: T = T::constant(20.0) * c1100;
+                let c1233: T = T::constant(20.0) * c1130;
+                let c1246: T = self.obs[7][1] - reference.track[7][1];
+                let c1250: T = T::constant(20.0) * c1145;
+                let c1263: T = T::constant(20.0) * c1147;
+                let c1283: T = T::constant(20.0) * c1149;
+                let c1298: T = T::constant(20.0) * c1102;
+                let c1315: T = T::constant(20.0) * c1150;
+                let c1334: T = self.obs[7][2] - reference.track[7][2];
+                let c1335: T = T::constant(0.1) * c1334;
+                let c1352: T = self.jac[8][0];
+                let c1353: T = self.jac[8][1];
+                let c1361: T = self.obs_jac[8][0];
+                let c1362: T = self.obs_jac[8][1];
+                let c1366: T = T::constant(0.1) * c1352;
+                let c1367: T = c1113 + c1366;
+                let c1369: T = c1115 + T::constant(0.2) * c1352;
+                let c1371: T = c1117 + T::constant(0.4) * c1352;
+                let c1372: T = c1100 + self.jac[8][2];
+                let c1374: T = self.jac[8][3] + (c1101 + c1366);
+                let c1375: T = T::constant(0.1) * c1353;
+                let c1376: T = c1119 + c1375;
+                let c1378: T = c1121 + T::constant(0.2) * c1353;
+                let c1380: T = c1123 + T::constant(0.4) * c1353;
+                let c1381: T = c1102 + self.jac[8][4];
+                let c1383: T = self.jac[8][5] + (c1103 + c1375);
+                let c1385: T = c1367 + T::constant(0.1) * c1361;
+                let c1386: T = T::constant(0.2) * c1361;
+                let c1387: T = c1369 + c1386;
+                let c1389: T = c1371 + T::constant(0.4) * c1361;
+                let c1390: T = c1374 + c1386;
+                let c1405: T = c1376 + T::constant(0.1) * c1362;
+                let c1406: T = T::constant(0.2) * c1362;
+                let c1407: T = c1378 + c1406;
+                let c1409: T = c1380 + T::constant(0.4) * c1362;
+                let c1410: T = c1383 + c1406;
+                let c1429: T = self.obs[8][0] - reference.track[8][0];
+                let c1433: T = T::constant(20.0) * c1385;
+                let c1446: T = T::constant(20.0) * c1387;
+                let c1466: T = T::constant(20.0) * c1389;
+                let c1481: T = T::constant(20.0) * c1372;
+                let c1498: T = T::constant(20.0) * c1390;
+                let c1517: T = self.obs[8][1] - reference.track[8][1];
+                let c1521: T = T::constant(20.0) * c1405;
+                let c1534: T = T::constant(20.0) * c1407;
+                let c1554: T = T::constant(20.0) * c1409;
+                let c1569: T = T::constant(20.0) * c1381;
+                let c1586: T = T::constant(20.0) * c1410;
+                let c1605: T = self.obs[8][2] - reference.track[8][2];
+                let c1609: T = T::constant(0.2) * c1605;
+                let c1623: T = self.jac[9][0];
+                let c1624: T = self.jac[9][1];
+                let c1632: T = self.obs_jac[9][0];
+                let c1633: T = self.obs_jac[9][1];
+                let c1638: T = c1367 + T::constant(0.1) * c1623;
+                let c1639: T = T::constant(0.2) * c1623;
+                let c1640: T = c1369 + c1639;
+                let c1642: T = c1371 + T::constant(0.4) * c1623;
+                let c1643: T = c1372 + self.jac[9][2];
+                let c1645: T = self.jac[9][3] + (c1374 + c1639);
+                let c1647: T = c1376 + T::constant(0.1) * c1624;
+                let c1648: T = T::constant(0.2) * c1624;
+                let c1649: T = c1378 + c1648;
+                let c1651: T = c1380 + T::constant(0.4) * c1624;
+                let c1652: T = c1381 + self.jac[9][4];
+                let c1654: T = self.jac[9][5] + (c1383 + c1648);
+                let c1656: T = c1638 + T::constant(0.1) * c1632;
+                let c1658: T = c1640 + T::constant(0.2) * c1632;
+                let c1660: T = c1642 + T::constant(0.4) * c1632;
+                let c1662: T = c1645 + T::constant(0.30000000000000004) * c1632;
+                let c1677: T = c1647 + T::constant(0.1) * c1633;
+                let c1679: T = c1649 + T::constant(0.2) * c1633;
+                let c1681: T = c1651 + T::constant(0.4) * c1633;
+                let c1683: T = c1654 + T::constant(0.30000000000000004) * c1633;
+                let c1702: T = self.obs[9][0] - reference.track[9][0];
+                let c1706: T = T::constant(20.0) * c1656;
+                let c1719: T = T::constant(20.0) * c1658;
+                let c1739: T = T::constant(20.0) * c1660;
+                let c1754: T = T::constant(20.0) * c1643;
+                let c1771: T = T::constant(20.0) * c1662;
+                let c1790: T = self.obs[9][1] - reference.track[9][1];
+                let c1794: T = T::constant(20.0) * c1677;
+                let c1807: T = T::constant(20.0) * c1679;
+                let c1827: T = T::constant(20.0) * c1681;
+                let c1842: T = T::constant(20.0) * c1652;
+                let c1859: T = T::constant(20.0) * c1683;
+                let c1878: T = self.obs[9][2] - reference.track[9][2];
+                let c1898: T = self.jac[10][0];
+                let c1899: T = self.jac[10][1];
+                let c1907: T = self.obs_jac[10][0];
+                let c1908: T = self.obs_jac[10][1];
+                let c1913: T = c1638 + T::constant(0.1) * c1898;
+                let c1915: T = c1640 + T::constant(0.2) * c1898;
+                let c1917: T = c1642 + T::constant(0.4) * c1898;
+                let c1918: T = c1643 + self.jac[10][2];
+                let c1921: T = self.jac[10][3]
+                    + (c1645 + T::constant(0.30000000000000004) * c1898);
+                let c1923: T = c1647 + T::constant(0.1) * c1899;
+                let c1925: T = c1649 + T::constant(0.2) * c1899;
+                let c1927: T = c1651 + T::constant(0.4) * c1899;
+                let c1928: T = c1652 + self.jac[10][4];
+                let c1931: T = self.jac[10][5]
+                    + (c1654 + T::constant(0.30000000000000004) * c1899);
+                let c1933: T = c1913 + T::constant(0.1) * c1907;
+                let c1935: T = c1915 + T::constant(0.2) * c1907;
+                let c1936: T = T::constant(0.4) * c1907;
+                let c1937: T = c1917 + c1936;
+                let c1938: T = c1921 + c1936;
+                let c1953: T = c1923 + T::constant(0.1) * c1908;
+                let c1955: T = c1925 + T::constant(0.2) * c1908;
+                let c1956: T = T::constant(0.4) * c1908;
+                let c1957: T = c1927 + c1956;
+                let c1958: T = c1931 + c1956;
+                let c1977: T = self.obs[10][0] - reference.track[10][0];
+                let c1981: T = T::constant(20.0) * c1933;
+                let c1994: T = T::constant(20.0) * c1935;
+                let c2014: T = T::constant(20.0) * c1937;
+                let c2029: T = T::constant(20.0) * c1918;
+                let c2046: T = T::constant(20.0) * c1938;
+                let c2065: T = self.obs[10][1] - reference.track[10][1];
+                let c2069: T = T::constant(20.0) * c1953;
+                let c2082: T = T::constant(20.0) * c1955;
+                let c2102: T = T::constant(20.0) * c1957;
+                let c2117: T = T::constant(20.0) * c1928;
+                let c2134: T = T::constant(20.0) * c1958;
+                let c2153: T = self.obs[10][2] - reference.track[10][2];
+                let c2161: T = T::constant(0.4) * c2153;
+                let c2171: T = self.jac[11][0];
+                let c2172: T = self.jac[11][1];
+                let c2180: T = self.obs_jac[11][0];
+                let c2181: T = self.obs_jac[11][1];
+                let c2186: T = c1913 + T::constant(0.1) * c2171;
+                let c2188: T = c1915 + T::constant(0.2) * c2171;
+                let c2189: T = T::constant(0.4) * c2171;
+                let c2190: T = c1917 + c2189;
+                let c2191: T = c1918 + self.jac[11][2];
+                let c2193: T = self.jac[11][3] + (c1921 + c2189);
+                let c2195: T = c1923 + T::constant(0.1) * c2172;
+                let c2197: T = c1925 + T::constant(0.2) * c2172;
+                let c2198: T = T::constant(0.4) * c2172;
+                let c2199: T = c1927 + c2198;
+                let c2200: T = c1928 + self.jac[11][4];
+                let c2202: T = self.jac[11][5] + (c1931 + c2198);
+                let c2205: T = c2186 + T::constant(0.1) * c2180;
+                let c2207: T = c2188 + T::constant(0.2) * c2180;
+                let c2209: T = c2190 + T::constant(0.4) * c2180;
+                let c2211: T = c2193 + c2180 * T::constant(0.5);
+                let c2226: T = c2195 + T::constant(0.1) * c2181;
+                let c2228: T = c2197 + T::constant(0.2) * c2181;
+                let c2230: T = c2199 + T::constant(0.4) * c2181;
+                let c2232: T = c2202 + c2181 * T::constant(0.5);
+                let c2251: T = self.obs[11][0] - reference.track[11][0];
+                let c2255: T = T::constant(20.0) * c2205;
+                let c2268: T = T::constant(20.0) * c2207;
+                let c2288: T = T::constant(20.0) * c2209;
+                let c2303: T = T::constant(20.0) * c2191;
+                let c2320: T = T::constant(20.0) * c2211;
+                let c2339: T = self.obs[11][1] - reference.track[11][1];
+                let c2343: T = T::constant(20.0) * c2226;
+                let c2356: T = T::constant(20.0) * c2228;
+                let c2376: T = T::constant(20.0) * c2230;
+                let c2391: T = T::constant(20.0) * c2200;
+                let c2408: T = T::constant(20.0) * c2232;
+                let c2427: T = self.obs[11][2] - reference.track[11][2];
+                let c2448: T = self.jac[12][0];
+                let c2449: T = self.jac[12][1];
+                let c2457: T = self.obs_jac[12][0];
+                let c2458: T = self.obs_jac[12][1];
+                let c2463: T = c2186 + T::constant(0.1) * c2448;
+                let c2465: T = c2188 + T::constant(0.2) * c2448;
+                let c2467: T = c2190 + T::constant(0.4) * c2448;
+                let c2468: T = c2191 + self.jac[12][2];
+                let c2471: T = self.jac[12][3] + (c2193 + T::constant(0.5) * c2448);
+                let c2473: T = c2195 + T::constant(0.1) * c2449;
+                let c2475: T = c2197 + T::constant(0.2) * c2449;
+                let c2477: T = c2199 + T::constant(0.4) * c2449;
+                let c2478: T = c2200 + self.jac[12][4];
+                let c2481: T = self.jac[12][5] + (c2202 + T::constant(0.5) * c2449);
+                let c2483: T = c2463 + T::constant(0.1) * c2457;
+                let c2485: T = c2465 + T::constant(0.2) * c2457;
+                let c2487: T = c2467 + T::constant(0.4) * c2457;
+                let c2489: T = c2471 + T::constant(0.6) * c2457;
+                let c2504: T = c2473 + T::constant(0.1) * c2458;
+                let c2506: T = c2475 + T::constant(0.2) * c2458;
+                let c2508: T = c2477 + T::constant(0.4) * c2458;
+                let c2510: T = c2481 + T::constant(0.6) * c2458;
+                let c2529: T = self.obs[12][0] - reference.track[12][0];
+                let c2533: T = T::constant(20.0) * c2483;
+                let c2546: T = T::constant(20.0) * c2485;
+                let c2566: T = T::constant(20.0) * c2487;
+                let c2581: T = T::constant(20.0) * c2468;
+                let c2598: T = T::constant(20.0) * c2489;
+                let c2617: T = self.obs[12][1] - reference.track[12][1];
+                let c2621: T = T::constant(20.0) * c2504;
+                let c2634: T = T::constant(20.0) * c2506;
+                let c2654: T = T::constant(20.0) * c2508;
+                let c2669: T = T::constant(20.0) * c2478;
+                let c2686: T = T::constant(20.0) * c2510;
+                let c2705: T = self.obs[12][2] - reference.track[12][2];
+                let c2728: T = self.jac[13][0];
+                let c2729: T = self.jac[13][1];
+                let c2737: T = self.obs_jac[13][0];
+                let c2738: T = self.obs_jac[13][1];
+                let c2743: T = c2463 + T::constant(0.1) * c2728;
+                let c2745: T = c2465 + T::constant(0.2) * c2728;
+                let c2747: T = c2467 + T::constant(0.4) * c2728;
+                let c2748: T = c2468 + self.jac[13][2];
+                let c2751: T = self.jac[13][3] + (c2471 + T::constant(0.6) * c2728);
+                let c2753: T = c2473 + T::constant(0.1) * c2729;
+                let c2755: T = c2475 + T::constant(0.2) * c2729;
+                let c2757: T = c2477 + T::constant(0.4) * c2729;
+                let c2758: T = c2478 + self.jac[13][4];
+                let c2761: T = self.jac[13][5] + (c2481 + T::constant(0.6) * c2729);
+                let c2764: T = c2743 + T::constant(0.1) * c2737;
+                let c2766: T = c2745 + T::constant(0.2) * c2737;
+                let c2768: T = c2747 + T::constant(0.4) * c2737;
+                let c2770: T = c2751 + c2737 * T::constant(0.7);
+                let c2785: T = c2753 + T::constant(0.1) * c2738;
+                let c2787: T = c2755 + T::constant(0.2) * c2738;
+                let c2789: T = c2757 + T::constant(0.4) * c2738;
+                let c2791: T = c2761 + c2738 * T::constant(0.7);
+                let c2810: T = self.obs[13][0] - reference.track[13][0];
+                let c2814: T = T::constant(20.0) * c2764;
+                let c2827: T = T::constant(20.0) * c2766;
+                let c2847: T = T::constant(20.0) * c2768;
+                let c2862: T = T::constant(20.0) * c2748;
+                let c2879: T = T::constant(20.0) * c2770;
+                let c2898: T = self.obs[13][1] - reference.track[13][1];
+                let c2902: T = T::constant(20.0) * c2785;
+                let c2915: T = T::constant(20.0) * c2787;
+                let c2935: T = T::constant(20.0) * c2789;
+                let c2950: T = T::constant(20.0) * c2758;
+                let c2967: T = T::constant(20.0) * c2791;
+                let c2986: T = self.obs[13][2] - reference.track[13][2];
+                let c3009: T = self.jac[14][0];
+                let c3010: T = self.jac[14][1];
+                let c3018: T = self.obs_jac[14][0];
+                let c3019: T = self.obs_jac[14][1];
+                let c3029: T = c2748 + self.jac[14][2];
+                let c3039: T = c2758 + self.jac[14][4];
+                let c3045: T = c2743 + T::constant(0.1) * c3009
+                    + T::constant(0.1) * c3018;
+                let c3047: T = c2745 + T::constant(0.2) * c3009
+                    + T::constant(0.2) * c3018;
+                let c3049: T = c2747 + T::constant(0.4) * c3009
+                    + T::constant(0.4) * c3018;
+                let c3051: T = self.jac[14][3] + (c2751 + T::constant(0.7) * c3009)
+                    + c3018 * T::constant(0.7999999999999999);
+                let c3066: T = c2753 + T::constant(0.1) * c3010
+                    + T::constant(0.1) * c3019;
+                let c3068: T = c2755 + T::constant(0.2) * c3010
+                    + T::constant(0.2) * c3019;
+                let c3070: T = c2757 + T::constant(0.4) * c3010
+                    + T::constant(0.4) * c3019;
+                let c3072: T = self.jac[14][5] + (c2761 + T::constant(0.7) * c3010)
+                    + c3019 * T::constant(0.7999999999999999);
+                let c3091: T = self.obs[14][0] - reference.track[14][0];
+                let c3095: T = T::constant(20.0) * c3045;
+                let c3108: T = T::constant(20.0) * c3047;
+                let c3128: T = T::constant(20.0) * c3049;
+                let c3143: T = T::constant(20.0) * c3029;
+                let c3160: T = T::constant(20.0) * c3051;
+                let c3179: T = self.obs[14][1] - reference.track[14][1];
+                let c3181: T = c8 * T::constant(-0.2)
+                    + c0 * T::constant(0.30000000000000004) + c32 + c93 * c95
+                    + c106 * c107 + c95 * c165 + c107 * c193 + c95 * c281 + c107 * c312
+                    + c95 * c409 + c107 * c458 + c95 * c588 + c107 * c644 + c95 * c776
+                    + c107 * c832 + c95 * c971 + c107 * c1027 + c95 * c1169
+                    + c107 * c1246 + c95 * c1429 + c107 * c1517 + c95 * c1702
+                    + c107 * c1790 + c95 * c1977 + c107 * c2065 + c95 * c2251
+                    + c107 * c2339 + c95 * c2529 + c107 * c2617 + c95 * c2810
+                    + c107 * c2898 + c95 * c3091 + c107 * c3179;
+                let c3182: T = c110
+                    + (c98
+                        + (c110
+                            + (c98
+                                + (c110
+                                    + (c98
+                                        + (c110
+                                            + (c98
+                                                + (c110
+                                                    + (c98
+                                                        + (c110
+                                                            + (c98
+                                                                + (c110
+                                                                    + (c98
+                                                                        + (c110
+                                                                            + (c98
+                                                                                + (c110
+                                                                                    + (c98
+                                                                                        + (c110
+                                                                                            + (c98
+                                                                                                + (c110
+                                                                                                    + (c98
+                                                                                                        + (c110
+                                                                                                            + (c98
+                                                                                                                + (c110
+                                                                                                                    + (c98
+                                                                                                                        + (c110
+                                                                                                                            + (c98
+                                                                                                                                + (T::constant(0.30000000000000004) + c98
+                                                                                                                                    + c110))))))))))))))))))))))))))));
+                let c3183: T = T::constant(20.0) * c3066;
+                let c3187: T = c66 * c100 + c68 * c112 + c66 * c169 + c68 * c197
+                    + c66 * c285 + c68 * c316 + c66 * c413 + c68 * c462 + c66 * c592
+                    + c68 * c648 + c66 * c780 + c68 * c836 + c66 * c975 + c68 * c1031
+                    + c66 * c1173 + c68 * c1250 + c66 * c1433 + c68 * c1521 + c66 * c1706
+                    + c68 * c1794 + c66 * c1981 + c68 * c2069 + c66 * c2255 + c68 * c2343
+                    + c66 * c2533 + c68 * c2621 + c66 * c2814 + c68 * c2902 + c66 * c3095
+                    + c68 * c3183;
+                let c3191: T = c8 * T::constant(-0.4) + c0 * T::constant(-0.1)
+                    + c2 * T::constant(0.6) + c42 + c165 * c176 + c193 * c204
+                    + c281 * c292 + c312 * c323 + c292 * c409 + c323 * c458 + c292 * c588
+                    + c323 * c644 + c292 * c776 + c323 * c832 + c292 * c971
+                    + c323 * c1027 + c292 * c1169 + c323 * c1246 + c292 * c1429
+                    + c323 * c1517 + c292 * c1702 + c323 * c1790 + c292 * c1977
+                    + c323 * c2065 + c292 * c2251 + c323 * c2339 + c292 * c2529
+                    + c323 * c2617 + c292 * c2810 + c323 * c2898 + c292 * c3091
+                    + c323 * c3179;
+                let c3192: T = c326
+                    + (c295
+                        + (c326
+                            + (c295
+                                + (c326
+                                    + (c295
+                                        + (c326
+                                            + (c295
+                                                + (c326
+                                                    + (c295
+                                                        + (c326
+                                                            + (c295
+                                                                + (c326
+                                                                    + (c295
+                                                                        + (c326
+                                                                            + (c295
+                                                                                + (c326
+                                                                                    + (c295
+                                                                                        + (c326
+                                                                                            + (c295
+                                                                                                + (c326
+                                                                                                    + (c295
+                                                                                                        + (c326
+                                                                                                            + (c295
+                                                                                                                + (T::constant(-0.1) + c66 * c176 + c68 * c204 + c295
+                                                                                                                    + c326))))))))))))))))))))))));
+                let c3194: T = c143 * c176 + c153 * c204 + c257 * c292 + c268 * c323
+                    + c292 * c376 + c323 * c391 + c292 * c555 + c323 * c570 + c292 * c741
+                    + c323 * c757 + c292 * c936 + c323 * c952 + c292 * c1125
+                    + c323 * c1145 + c292 * c1385 + c323 * c1405 + c292 * c1656
+                    + c323 * c1677 + c292 * c1933 + c323 * c1953 + c292 * c2205
+                    + c323 * c2226 + c292 * c2483 + c323 * c2504 + c292 * c2764
+                    + c323 * c2785 + c292 * c3045 + c323 * c3066;
+                let c3195: T = c330
+                    + (c299
+                        + (c330
+                            + (c299
+                                + (c330
+                                    + (c299
+                                        + (c330
+                                            + (c299
+                                                + (c330
+                                                    + (c299
+                                                        + (c330
+                                                            + (c299
+                                                                + (c330
+                                                                    + (c299
+                                                                        + (c330
+                                                                            + (c299
+                                                                                + (c330
+                                                                                    + (c299
+                                                                                        + (c330
+                                                                                            + (c299
+                                                                                                + (c330
+                                                                                                    + (c299
+                                                                                                        + (c330
+                                                                                                            + (c299
+                                                                                                                + (T::constant(0.6) + c126 * c176 + c128 * c204 + c299
+                                                                                                                    + c330))))))))))))))))))))))));
+                let c3196: T = T::constant(20.0) * c3068;
+                let c3200: T = c66 * c184 + c68 * c213 + c66 * c301 + c68 * c332
+                    + c66 * c426 + c68 * c475 + c66 * c605 + c68 * c661 + c66 * c793
+                    + c68 * c849 + c66 * c988 + c68 * c1044 + c66 * c1186 + c68 * c1263
+                    + c66 * c1446 + c68 * c1534 + c66 * c1719 + c68 * c1807 + c66 * c1994
+                    + c68 * c2082 + c66 * c2268 + c68 * c2356 + c66 * c2546 + c68 * c2634
+                    + c66 * c2827 + c68 * c2915 + c66 * c3108 + c68 * c3196;
+                let c3204: T = c126 * c184 + c128 * c213 + c247 * c301 + c252 * c332
+                    + c247 * c426 + c252 * c475 + c247 * c605 + c252 * c661 + c247 * c793
+                    + c252 * c849 + c247 * c988 + c252 * c1044 + c247 * c1186
+                    + c252 * c1263 + c247 * c1446 + c252 * c1534 + c247 * c1719
+                    + c252 * c1807 + c247 * c1994 + c252 * c2082 + c247 * c2268
+                    + c252 * c2356 + c247 * c2546 + c252 * c2634 + c247 * c2827
+                    + c252 * c2915 + c247 * c3108 + c252 * c3196;
+                let c3208: T = c4 + (c8 * T::constant(-0.8) + c32)
+                    + c6 * T::constant(-0.1) + c409 * c437 + c458 * c486 + c588 * c616
+                    + c644 * c672 + c776 * c804 + c832 * c860 + c971 * c999
+                    + c1027 * c1055 + c999 * c1169 + c1055 * c1246 + c999 * c1429
+                    + c1055 * c1517 + c999 * c1702 + c1055 * c1790 + c999 * c1977
+                    + c1055 * c2065 + c999 * c2251 + c1055 * c2339 + c999 * c2529
+                    + c1055 * c2617 + c999 * c2810 + c1055 * c2898 + c999 * c3091
+                    + c1055 * c3179;
+                let c3209: T = c1058
+                    + (c1002
+                        + (c1058
+                            + (c1002
+                                + (c1058
+                                    + (c1002
+                                        + (c1058
+                                            + (c1002
+                                                + (c1058
+                                                    + (c1002
+                                                        + (c1058
+                                                            + (c1002
+                                                                + (c1058
+                                                                    + (c1002
+                                                                        + (c1058
+                                                                            + (c1002
+                                                                                + (c66 * c437 + c68 * c486 + c66 * c616 + c68 * c672
+                                                                                    + c66 * c804 + c68 * c860 + c1002 + c1058))))))))))))))));
+                let c3211: T = c376 * c437 + c391 * c486 + c555 * c616 + c570 * c672
+                    + c741 * c804 + c757 * c860 + c936 * c999 + c952 * c1055
+                    + c999 * c1125 + c1055 * c1145 + c999 * c1385 + c1055 * c1405
+                    + c999 * c1656 + c1055 * c1677 + c999 * c1933 + c1055 * c1953
+                    + c999 * c2205 + c1055 * c2226 + c999 * c2483 + c1055 * c2504
+                    + c999 * c2764 + c1055 * c2785 + c999 * c3045 + c1055 * c3066;
+                let c3212: T = c1062
+                    + (c1006
+                        + (c1062
+                            + (c1006
+                                + (c1062
+                                    + (c1006
+                                        + (c1062
+                                            + (c1006
+                                                + (c1062
+                                                    + (c1006
+                                                        + (c1062
+                                                            + (c1006
+                                                                + (c1062
+                                                                    + (c1006
+                                                                        + (c1062
+                                                                            + (c1006
+                                                                                + (T::constant(-0.1) + c247 * c437 + c252 * c486
+                                                                                    + c247 * c616 + c252 * c672 + c247 * c804 + c252 * c860
+                                                                                    + c1006 + c1062))))))))))))))));
+                let c3214: T = c378 * c437 + c393 * c486 + c557 * c616 + c572 * c672
+                    + c743 * c804 + c759 * c860 + c938 * c999 + c954 * c1055
+                    + c999 * c1127 + c1055 * c1147 + c999 * c1387 + c1055 * c1407
+                    + c999 * c1658 + c1055 * c1679 + c999 * c1935 + c1055 * c1955
+                    + c999 * c2207 + c1055 * c2228 + c999 * c2485 + c1055 * c2506
+                    + c999 * c2766 + c1055 * c2787 + c999 * c3047 + c1055 * c3068;
+                let c3215: T = c1066
+                    + (c1010
+                        + (c1066
+                            + (c1010
+                                + (c1066
+                                    + (c1010
+                                        + (c1066
+                                            + (c1010
+                                                + (c1066
+                                                    + (c1010
+                                                        + (c1066
+                                                            + (c1010
+                                                                + (c1066
+                                                                    + (c1010
+                                                                        + (c1066
+                                                                            + (c1010
+                                                                                + (T::constant(1.0) + c355 * c437 + c357 * c486
+                                                                                    + c544 * c616 + c551 * c672 + c730 * c804 + c737 * c860
+                                                                                    + c1010 + c1066))))))))))))))));
+                let c3216: T = T::constant(20.0) * c3070;
+                let c3220: T = c66 * c447 + c68 * c499 + c66 * c629 + c68 * c685
+                    + c66 * c817 + c68 * c873 + c66 * c1012 + c68 * c1068 + c66 * c1206
+                    + c68 * c1283 + c66 * c1466 + c68 * c1554 + c66 * c1739 + c68 * c1827
+                    + c66 * c2014 + c68 * c2102 + c66 * c2288 + c68 * c2376 + c66 * c2566
+                    + c68 * c2654 + c66 * c2847 + c68 * c2935 + c66 * c3128
+                    + c68 * c3216;
+                let c3224: T = c247 * c447 + c252 * c499 + c247 * c629 + c252 * c685
+                    + c247 * c817 + c252 * c873 + c247 * c1012 + c252 * c1068
+                    + c247 * c1206 + c252 * c1283 + c247 * c1466 + c252 * c1554
+                    + c247 * c1739 + c252 * c1827 + c247 * c2014 + c252 * c2102
+                    + c247 * c2288 + c252 * c2376 + c247 * c2566 + c252 * c2654
+                    + c247 * c2847 + c252 * c2935 + c247 * c3128 + c252 * c3216;
+                let c3228: T = c355 * c447 + c357 * c499 + c544 * c629 + c551 * c685
+                    + c730 * c817 + c737 * c873 + c922 * c1012 + c930 * c1068
+                    + c922 * c1206 + c930 * c1283 + c922 * c1466 + c930 * c1554
+                    + c922 * c1739 + c930 * c1827 + c922 * c2014 + c930 * c2102
+                    + c922 * c2288 + c930 * c2376 + c922 * c2566 + c930 * c2654
+                    + c922 * c2847 + c930 * c2935 + c922 * c3128 + c930 * c3216;
+                let c3231: T = T::constant(20.0) * c3039;
+                let c3233: T = c8 * T::constant(-1.6) + c42
+                    + c6 * T::constant(1.7000000000000002) + c1169 * c1221
+                    + c1246 * c1298 + c1429 * c1481 + c1517 * c1569 + c1702 * c1754
+                    + c1790 * c1842 + c1977 * c2029 + c2065 * c2117 + c2251 * c2303
+                    + c2339 * c2391 + c2529 * c2581 + c2617 * c2669 + c2810 * c2862
+                    + c2898 * c2950 + c3091 * c3143 + c3179 * c3231;
+                let c3235: T = c66 * c1221 + c68 * c1298 + c66 * c1481 + c68 * c1569
+                    + c66 * c1754 + c68 * c1842 + c66 * c2029 + c68 * c2117 + c66 * c2303
+                    + c68 * c2391 + c66 * c2581 + c68 * c2669 + c66 * c2862 + c68 * c2950
+                    + c66 * c3143 + c68 * c3231;
+                let c3237: T = c1125 * c1221 + c1145 * c1298 + c1385 * c1481
+                    + c1405 * c1569 + c1656 * c1754 + c1677 * c1842 + c1933 * c2029
+                    + c1953 * c2117 + c2205 * c2303 + c2226 * c2391 + c2483 * c2581
+                    + c2504 * c2669 + c2764 * c2862 + c2785 * c2950 + c3045 * c3143
+                    + c3066 * c3231;
+                let c3239: T = c247 * c1221 + c252 * c1298 + c247 * c1481 + c252 * c1569
+                    + c247 * c1754 + c252 * c1842 + c247 * c2029 + c252 * c2117
+                    + c247 * c2303 + c252 * c2391 + c247 * c2581 + c252 * c2669
+                    + c247 * c2862 + c252 * c2950 + c247 * c3143 + c252 * c3231;
+                let c3241: T = c1127 * c1221 + c1147 * c1298 + c1387 * c1481
+                    + c1407 * c1569 + c1658 * c1754 + c1679 * c1842 + c1935 * c2029
+                    + c1955 * c2117 + c2207 * c2303 + c2228 * c2391 + c2485 * c2581
+                    + c2506 * c2669 + c2766 * c2862 + c2787 * c2950 + c3047 * c3143
+                    + c3068 * c3231;
+                let c3243: T = T::constant(-0.1) + c922 * c1221 + c930 * c1298
+                    + c922 * c1481 + c930 * c1569 + c922 * c1754 + c930 * c1842
+                    + c922 * c2029 + c930 * c2117 + c922 * c2303 + c930 * c2391
+                    + c922 * c2581 + c930 * c2669 + c922 * c2862 + c930 * c2950
+                    + c922 * c3143 + c930 * c3231;
+                let c3245: T = c1129 * c1221 + c1149 * c1298 + c1389 * c1481
+                    + c1409 * c1569 + c1660 * c1754 + c1681 * c1842 + c1937 * c2029
+                    + c1957 * c2117 + c2209 * c2303 + c2230 * c2391 + c2487 * c2581
+                    + c2508 * c2669 + c2768 * c2862 + c2789 * c2950 + c3049 * c3143
+                    + c3070 * c3231;
+                let c3247: T = T::constant(1.7000000000000002) + c1100 * c1221
+                    + c1102 * c1298 + c1372 * c1481 + c1381 * c1569 + c1643 * c1754
+                    + c1652 * c1842 + c1918 * c2029 + c1928 * c2117 + c2191 * c2303
+                    + c2200 * c2391 + c2468 * c2581 + c2478 * c2669 + c2748 * c2862
+                    + c2758 * c2950 + c3029 * c3143 + c3039 * c3231;
+                let c3248: T = T::constant(20.0) * c3072;
+                let c3252: T = c66 * c1233 + c68 * c1315 + c66 * c1498 + c68 * c1586
+                    + c66 * c1771 + c68 * c1859 + c66 * c2046 + c68 * c2134 + c66 * c2320
+                    + c68 * c2408 + c66 * c2598 + c68 * c2686 + c66 * c2879 + c68 * c2967
+                    + c66 * c3160 + c68 * c3248;
+                let c3256: T = c247 * c1233 + c252 * c1315 + c247 * c1498 + c252 * c1586
+                    + c247 * c1771 + c252 * c1859 + c247 * c2046 + c252 * c2134
+                    + c247 * c2320 + c252 * c2408 + c247 * c2598 + c252 * c2686
+                    + c247 * c2879 + c252 * c2967 + c247 * c3160 + c252 * c3248;
+                let c3260: T = c922 * c1233 + c930 * c1315 + c922 * c1498 + c930 * c1586
+                    + c922 * c1771 + c930 * c1859 + c922 * c2046 + c930 * c2134
+                    + c922 * c2320 + c930 * c2408 + c922 * c2598 + c930 * c2686
+                    + c922 * c2879 + c930 * c2967 + c922 * c3160 + c930 * c3248;
+                let c3264: T = c1100 * c1233 + c1102 * c1315 + c1372 * c1498
+                    + c1381 * c1586 + c1643 * c1771 + c1652 * c1859 + c1918 * c2046
+                    + c1928 * c2134 + c2191 * c2320 + c2200 * c2408 + c2468 * c2598
+                    + c2478 * c2686 + c2748 * c2879 + c2758 * c2967 + c3029 * c3160
+                    + c3039 * c3248;
+                let c3267: T = self.obs[14][2] - reference.track[14][2];
+                let c3269: T = c9 * T::constant(-0.2)
+                    + c1 * T::constant(0.30000000000000004) + c36 + c93 * c100
+                    + c106 * c112
+                    + T::constant(0.1) * (self.obs[0][2] - reference.track[0][2])
+                    + c165 * c169 + c193 * c197 + c225 + c281 * c285 + c312 * c316
+                    + T::constant(0.1) * c343 + c409 * c413 + c458 * c462 + c515
+                    + c588 * c592 + c644 * c648 + T::constant(0.1) * c700 + c776 * c780
+                    + c832 * c836 + T::constant(0.1) * c888 + c971 * c975 + c1027 * c1031
+                    + T::constant(0.1) * c1083 + c1169 * c1173 + c1246 * c1250 + c1335
+                    + c1429 * c1433 + c1517 * c1521 + T::constant(0.1) * c1605
+                    + c1702 * c1706 + c1790 * c1794 + T::constant(0.1) * c1878
+                    + c1977 * c1981 + c2065 * c2069 + T::constant(0.1) * c2153
+                    + c2251 * c2255 + c2339 * c2343 + T::constant(0.1) * c2427
+                    + c2529 * c2533 + c2617 * c2621 + T::constant(0.1) * c2705
+                    + c2810 * c2814 + c2898 * c2902 + T::constant(0.1) * c2986
+                    + c3091 * c3095 + c3179 * c3183 + T::constant(0.1) * c3267;
+                let c3270: T = T::constant(0.010000000000000002)
+                    + (T::constant(0.010000000000000002)
+                        + (T::constant(0.010000000000000002)
+                            + (T::constant(0.010000000000000002)
+                                + (T::constant(0.010000000000000002)
+                                    + (T::constant(0.010000000000000002)
+                                        + (T::constant(0.010000000000000002)
+                                            + (T::constant(0.010000000000000002)
+                                                + (T::constant(0.010000000000000002)
+                                                    + (T::constant(0.010000000000000002)
+                                                        + (T::constant(0.010000000000000002)
+                                                            + (T::constant(0.010000000000000002)
+                                                                + (T::constant(0.010000000000000002)
+                                                                    + (T::constant(0.010000000000000002)
+                                                                        + (T::constant(0.30000000000000004) + c80 * c100
+                                                                            + c86 * c112 + T::constant(0.010000000000000002)
+                                                                            + c143 * c169 + c153 * c197) + c257 * c285 + c268 * c316)
+                                                                    + c376 * c413 + c391 * c462) + c555 * c592 + c570 * c648)
+                                                            + c741 * c780 + c757 * c836) + c936 * c975 + c952 * c1031)
+                                                    + c1125 * c1173 + c1145 * c1250) + c1385 * c1433
+                                                + c1405 * c1521) + c1656 * c1706 + c1677 * c1794)
+                                        + c1933 * c1981 + c1953 * c2069) + c2205 * c2255
+                                    + c2226 * c2343) + c2483 * c2533 + c2504 * c2621)
+                            + c2764 * c2814 + c2785 * c2902) + c3045 * c3095
+                        + c3066 * c3183);
+                let c3272: T = c9 * T::constant(-0.4) + c1 * T::constant(-0.1)
+                    + c3 * T::constant(0.6) + c48 + c165 * c184 + c193 * c213 + c225
+                    + c281 * c301 + c312 * c332 + T::constant(0.2) * c343 + c409 * c426
+                    + c458 * c475 + T::constant(0.2) * c514 + c588 * c605 + c644 * c661
+                    + c704 + c776 * c793 + c832 * c849 + T::constant(0.2) * c888
+                    + c971 * c988 + c1027 * c1044 + T::constant(0.2) * c1083
+                    + c1169 * c1186 + c1246 * c1263 + T::constant(0.2) * c1334
+                    + c1429 * c1446 + c1517 * c1534 + c1609 + c1702 * c1719
+                    + c1790 * c1807 + T::constant(0.2) * c1878 + c1977 * c1994
+                    + c2065 * c2082 + T::constant(0.2) * c2153 + c2251 * c2268
+                    + c2339 * c2356 + T::constant(0.2) * c2427 + c2529 * c2546
+                    + c2617 * c2634 + T::constant(0.2) * c2705 + c2810 * c2827
+                    + c2898 * c2915 + T::constant(0.2) * c2986 + c3091 * c3108
+                    + c3179 * c3196 + T::constant(0.2) * c3267;
+                let c3273: T = T::constant(0.020000000000000004)
+                    + (T::constant(0.020000000000000004)
+                        + (T::constant(0.020000000000000004)
+                            + (T::constant(0.020000000000000004)
+                                + (T::constant(0.020000000000000004)
+                                    + (T::constant(0.020000000000000004)
+                                        + (T::constant(0.020000000000000004)
+                                            + (T::constant(0.020000000000000004)
+                                                + (T::constant(0.020000000000000004)
+                                                    + (T::constant(0.020000000000000004)
+                                                        + (T::constant(0.020000000000000004)
+                                                            + (T::constant(0.020000000000000004)
+                                                                + (T::constant(0.010000000000000002)
+                                                                    + (T::constant(-0.1) + c143 * c184 + c153 * c213)
+                                                                    + c257 * c301 + c268 * c332
+                                                                    + T::constant(0.020000000000000004) + c376 * c426
+                                                                    + c391 * c475) + c555 * c605 + c570 * c661) + c741 * c793
+                                                            + c757 * c849) + c936 * c988 + c952 * c1044) + c1125 * c1186
+                                                    + c1145 * c1263) + c1385 * c1446 + c1405 * c1534)
+                                            + c1656 * c1719 + c1677 * c1807) + c1933 * c1994
+                                        + c1953 * c2082) + c2205 * c2268 + c2226 * c2356)
+                                + c2483 * c2546 + c2504 * c2634) + c2764 * c2827
+                            + c2785 * c2915) + c3045 * c3108 + c3066 * c3196);
+                let c3274: T = T::constant(0.04000000000000001)
+                    + (T::constant(0.04000000000000001)
+                        + (T::constant(0.04000000000000001)
+                            + (T::constant(0.04000000000000001)
+                                + (T::constant(0.04000000000000001)
+                                    + (T::constant(0.04000000000000001)
+                                        + (T::constant(0.04000000000000001)
+                                            + (T::constant(0.04000000000000001)
+                                                + (T::constant(0.04000000000000001)
+                                                    + (T::constant(0.04000000000000001)
+                                                        + (T::constant(0.04000000000000001)
+                                                            + (T::constant(0.04000000000000001)
+                                                                + (T::constant(0.010000000000000002)
+                                                                    + (T::constant(0.6) + c144 * c184 + c154 * c213)
+                                                                    + c259 * c301 + c270 * c332
+                                                                    + T::constant(0.04000000000000001) + c378 * c426
+                                                                    + c393 * c475) + c557 * c605 + c572 * c661) + c743 * c793
+                                                            + c759 * c849) + c938 * c988 + c954 * c1044) + c1127 * c1186
+                                                    + c1147 * c1263) + c1387 * c1446 + c1407 * c1534)
+                                            + c1658 * c1719 + c1679 * c1807) + c1935 * c1994
+                                        + c1955 * c2082) + c2207 * c2268 + c2228 * c2356)
+                                + c2485 * c2546 + c2506 * c2634) + c2766 * c2827
+                            + c2787 * c2915) + c3047 * c3108 + c3068 * c3196);
+                let c3276: T = c5 + (c9 * T::constant(-0.8) + c36)
+                    + c7 * T::constant(-0.1) + c409 * c447 + c458 * c499 + c515
+                    + c588 * c629 + c644 * c685 + c704 + c776 * c817 + c832 * c873
+                    + T::constant(0.30000000000000004) * c888 + c971 * c1012
+                    + c1027 * c1068 + T::constant(0.4) * c1083 + c1169 * c1206
+                    + c1246 * c1283 + T::constant(0.4) * c1334 + c1429 * c1466
+                    + c1517 * c1554 + T::constant(0.4) * c1605 + c1702 * c1739
+                    + c1790 * c1827 + T::constant(0.4) * c1878 + c1977 * c2014
+                    + c2065 * c2102 + c2161 + c2251 * c2288 + c2339 * c2376
+                    + T::constant(0.4) * c2427 + c2529 * c2566 + c2617 * c2654
+                    + T::constant(0.4) * c2705 + c2810 * c2847 + c2898 * c2935
+                    + T::constant(0.4) * c2986 + c3091 * c3128 + c3179 * c3216
+                    + T::constant(0.4) * c3267;
+                let c3277: T = T::constant(0.04000000000000001)
+                    + (T::constant(0.04000000000000001)
+                        + (T::constant(0.04000000000000001)
+                            + (T::constant(0.04000000000000001)
+                                + (T::constant(0.04000000000000001)
+                                    + (T::constant(0.04000000000000001)
+                                        + (T::constant(0.04000000000000001)
+                                            + (T::constant(0.04000000000000001)
+                                                + (T::constant(0.04000000000000001)
+                                                    + (T::constant(0.020000000000000004)
+                                                        + (T::constant(0.010000000000000002)
+                                                            + (c376 * c447 + c391 * c499) + c555 * c629 + c570 * c685)
+                                                        + c741 * c817 + c757 * c873
+                                                        + T::constant(0.030000000000000006) + c936 * c1012
+                                                        + c952 * c1068) + c1125 * c1206 + c1145 * c1283)
+                                                + c1385 * c1466 + c1405 * c1554) + c1656 * c1739
+                                            + c1677 * c1827) + c1933 * c2014 + c1953 * c2102)
+                                    + c2205 * c2288 + c2226 * c2376) + c2483 * c2566
+                                + c2504 * c2654) + c2764 * c2847 + c2785 * c2935)
+                        + c3045 * c3128 + c3066 * c3216);
+                let c3278: T = T::constant(0.08000000000000002)
+                    + (T::constant(0.08000000000000002)
+                        + (T::constant(0.08000000000000002)
+                            + (T::constant(0.08000000000000002)
+                                + (T::constant(0.08000000000000002)
+                                    + (T::constant(0.08000000000000002)
+                                        + (T::constant(0.08000000000000002)
+                                            + (T::constant(0.08000000000000002)
+                                                + (T::constant(0.04000000000000001)
+                                                    + (T::constant(0.020000000000000004)
+                                                        + (T::constant(-0.1) + c378 * c447 + c393 * c499)
+                                                        + c557 * c629 + c572 * c685) + c743 * c817 + c759 * c873
+                                                    + T::constant(0.06000000000000001) + c938 * c1012
+                                                    + c954 * c1068 + T::constant(0.08000000000000002)
+                                                    + c1127 * c1206 + c1147 * c1283) + c1387 * c1466
+                                                + c1407 * c1554) + c1658 * c1739 + c1679 * c1827)
+                                        + c1935 * c2014 + c1955 * c2102) + c2207 * c2288
+                                    + c2228 * c2376) + c2485 * c2566 + c2506 * c2654)
+                            + c2766 * c2847 + c2787 * c2935) + c3047 * c3128
+                        + c3068 * c3216);
+                let c3279: T = T::constant(0.16000000000000003)
+                    + (T::constant(0.16000000000000003)
+                        + (T::constant(0.16000000000000003)
+                            + (T::constant(0.16000000000000003)
+                                + (T::constant(0.16000000000000003)
+                                    + (T::constant(0.16000000000000003)
+                                        + (T::constant(0.16000000000000003)
+                                            + (T::constant(0.16000000000000003)
+                                                + (T::constant(0.04000000000000001)
+                                                    + (T::constant(0.010000000000000002)
+                                                        + (T::constant(1.0) + c379 * c447 + c394 * c499)
+                                                        + c558 * c629 + c573 * c685) + c745 * c817 + c761 * c873
+                                                    + T::constant(0.09000000000000002) + c940 * c1012
+                                                    + c956 * c1068 + T::constant(0.16000000000000003)
+                                                    + c1129 * c1206 + c1149 * c1283) + c1389 * c1466
+                                                + c1409 * c1554) + c1660 * c1739 + c1681 * c1827)
+                                        + c1937 * c2014 + c1957 * c2102) + c2209 * c2288
+                                    + c2230 * c2376) + c2487 * c2566 + c2508 * c2654)
+                            + c2768 * c2847 + c2789 * c2935) + c3049 * c3128
+                        + c3070 * c3216);
+                let c3281: T = c9 * T::constant(-1.6) + c48
+                    + c7 * T::constant(1.7000000000000002) + c1169 * c1233
+                    + c1246 * c1315 + c1335 + c1429 * c1498 + c1517 * c1586 + c1609
+                    + c1702 * c1771 + c1790 * c1859
+                    + T::constant(0.30000000000000004) * c1878 + c1977 * c2046
+                    + c2065 * c2134 + c2161 + c2251 * c2320 + c2339 * c2408
+                    + T::constant(0.5) * c2427 + c2529 * c2598 + c2617 * c2686
+                    + T::constant(0.6) * c2705 + c2810 * c2879 + c2898 * c2967
+                    + T::constant(0.7) * c2986 + c3091 * c3160 + c3179 * c3248
+                    + T::constant(0.7999999999999999) * c3267;
+                let c3283: T = T::constant(0.04000000000000001)
+                    + (T::constant(0.030000000000000006)
+                        + (T::constant(0.020000000000000004)
+                            + (T::constant(0.010000000000000002)
+                                + (c1125 * c1233 + c1145 * c1315) + c1385 * c1498
+                                + c1405 * c1586) + c1656 * c1771 + c1677 * c1859)
+                        + c1933 * c2046 + c1953 * c2134) + c2205 * c2320 + c2226 * c2408
+                    + T::constant(0.05) + c2483 * c2598 + c2504 * c2686
+                    + T::constant(0.06) + c2764 * c2879 + c2785 * c2967
+                    + T::constant(0.06999999999999999) + c3045 * c3160 + c3066 * c3248
+                    + T::constant(0.08);
+                let c3285: T = T::constant(0.1)
+                    + (T::constant(0.08000000000000002)
+                        + (T::constant(0.06000000000000001)
+                            + (T::constant(0.04000000000000001)
+                                + (T::constant(0.020000000000000004)
+                                    + (c1127 * c1233 + c1147 * c1315) + c1387 * c1498
+                                    + c1407 * c1586) + c1658 * c1771 + c1679 * c1859)
+                            + c1935 * c2046 + c1955 * c2134) + c2207 * c2320
+                        + c2228 * c2408) + c2485 * c2598 + c2506 * c2686
+                    + T::constant(0.12) + c2766 * c2879 + c2787 * c2967
+                    + T::constant(0.13999999999999999) + c3047 * c3160 + c3068 * c3248
+                    + T::constant(0.16);
+                let c3287: T = T::constant(0.2)
+                    + (T::constant(0.16000000000000003)
+                        + (T::constant(0.08000000000000002)
+                            + (T::constant(0.04000000000000001)
+                                + (T::constant(-0.1) + c1129 * c1233 + c1149 * c1315)
+                                + c1389 * c1498 + c1409 * c1586) + c1660 * c1771
+                            + c1681 * c1859 + T::constant(0.12000000000000002)
+                            + c1937 * c2046 + c1957 * c2134) + c2209 * c2320
+                        + c2230 * c2408) + c2487 * c2598 + c2508 * c2686
+                    + T::constant(0.24) + c2768 * c2879 + c2789 * c2967
+                    + T::constant(0.27999999999999997) + c3049 * c3160 + c3070 * c3248
+                    + T::constant(0.32);
+                let c3289: T = T::constant(0.16000000000000003)
+                    + (T::constant(0.09000000000000002)
+                        + (T::constant(0.04000000000000001)
+                            + (T::constant(0.010000000000000002)
+                                + (T::constant(1.7000000000000002) + c1130 * c1233
+                                    + c1150 * c1315) + c1390 * c1498 + c1410 * c1586)
+                            + c1662 * c1771 + c1683 * c1859) + c1938 * c2046
+                        + c1958 * c2134) + c2211 * c2320 + c2232 * c2408
+                    + T::constant(0.25) + c2489 * c2598 + c2510 * c2686
+                    + T::constant(0.36) + c2770 * c2879 + c2791 * c2967
+                    + T::constant(0.48999999999999994) + c3051 * c3160 + c3072 * c3248
+                    + T::constant(0.6399999999999999);
+                qp.h[0][0] = c3182;
+                qp.h[1][0] = c3187;
+                qp.h[0][1] = c3187;
+                qp.h[1][1] = c3270;
+                qp.h[2][0] = c3192;
+                qp.h[0][2] = c3192;
+                qp.h[2][1] = c3194;
+                qp.h[1][2] = c3194;
+                qp.h[2][2] = c3195;
+                qp.h[3][0] = c3200;
+                qp.h[0][3] = c3200;
+                qp.h[3][1] = c3273;
+                qp.h[1][3] = c3273;
+                qp.h[3][2] = c3204;
+                qp.h[2][3] = c3204;
+                qp.h[3][3] = c3274;
+                qp.h[4][0] = c3209;
+                qp.h[0][4] = c3209;
+                qp.h[4][1] = c3211;
+                qp.h[1][4] = c3211;
+                qp.h[4][2] = c3212;
+                qp.h[2][4] = c3212;
+                qp.h[4][3] = c3214;
+                qp.h[3][4] = c3214;
+                qp.h[4][4] = c3215;
+                qp.h[5][0] = c3220;
+                qp.h[0][5] = c3220;
+                qp.h[5][1] = c3277;
+                qp.h[1][5] = c3277;
+                qp.h[5][2] = c3224;
+                qp.h[2][5] = c3224;
+                qp.h[5][3] = c3278;
+                qp.h[3][5] = c3278;
+                qp.h[5][4] = c3228;
+                qp.h[4][5] = c3228;
+                qp.h[5][5] = c3279;
+                qp.h[6][0] = c3235;
+                qp.h[0][6] = c3235;
+                qp.h[6][1] = c3237;
+                qp.h[1][6] = c3237;
+                qp.h[6][2] = c3239;
+                qp.h[2][6] = c3239;
+                qp.h[6][3] = c3241;
+                qp.h[3][6] = c3241;
+                qp.h[6][4] = c3243;
+                qp.h[4][6] = c3243;
+                qp.h[6][5] = c3245;
+                qp.h[5][6] = c3245;
+                qp.h[6][6] = c3247;
+                qp.h[7][0] = c3252;
+                qp.h[0][7] = c3252;
+                qp.h[7][1] = c3283;
+                qp.h[1][7] = c3283;
+                qp.h[7][2] = c3256;
+                qp.h[2][7] = c3256;
+                qp.h[7][3] = c3285;
+                qp.h[3][7] = c3285;
+                qp.h[7][4] = c3260;
+                qp.h[4][7] = c3260;
+                qp.h[7][5] = c3287;
+                qp.h[5][7] = c3287;
+                qp.h[7][6] = c3264;
+                qp.h[6][7] = c3264;
+                qp.h[7][7] = c3289;
+                qp.g[0] = c3181;
+                qp.g[1] = c3269;
+                qp.g[2] = c3191;
+                qp.g[3] = c3272;
+                qp.g[4] = c3208;
+                qp.g[5] = c3276;
+                qp.g[6] = c3233;
+                qp.g[7] = c3281;
+            }
+        }
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 6usize>,
+            reference: &UnicycleBlockedReference<T>,
+            params: &UnicycleBlockedParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 2usize] = [T::constant(0.0), T::constant(-1.5)];
+            let hi: [T; 2usize] = [T::constant(1.0), T::constant(1.5)];
+            for j in 0..4usize {
+                for i in 0..2usize {
+                    qp.lb[j * 2usize + i] = lo[i];
+                    qp.ub[j * 2usize + i] = hi[i];
+                }
+            }
+            for j in 1..4usize {
+                qp.lba[0usize + (j - 1) * 2usize + 0usize] = T::constant(-0.6);
+            }
+            for j in 1..4usize {
+                qp.uba[0usize + (j - 1) * 2usize + 0usize] = T::constant(0.6);
+            }
+            for j in 1..4usize {
+                qp.lba[0usize + (j - 1) * 2usize + 1usize] = T::constant(-0.6);
+            }
+            for j in 1..4usize {
+                qp.uba[0usize + (j - 1) * 2usize + 1usize] = T::constant(0.6);
+            }
+        }
+        fn increment_limits(params: &UnicycleBlockedParams<T>) -> [(T, T); 2usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 2usize], [T; 2usize]) = (
+                [T::constant(-0.6), T::constant(-0.6)],
+                [T::constant(0.6), T::constant(0.6)],
+            );
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
+        }
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 2usize]; 4usize],
+            state: &UnicycleBlockedState<T>,
+            reference: &UnicycleBlockedReference<T>,
+            params: &UnicycleBlockedParams<T>,
+        ) -> Result<(T, [[T; 2usize]; 4usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..15usize {
+                let (next, jac) = UnicycleBlocked::linearize(
+                    &self.xbar[k],
+                    &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = UnicycleBlocked::observe(&next, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[2usize] - reference.track[k][2usize];
+                cost += T::constant(0.5) * e * e;
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 8usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            for k in (0..15usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+                dy[0usize]
+                    += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += T::constant(20.0) * (obs[1usize] - reference.track[k][1usize]);
+                dy[2usize]
+                    += T::constant(1.0) * (obs[2usize] - reference.track[k][2usize]);
+                let c: [[T; 3usize]; 3usize] = [
+                    [T::constant(1.0), T::constant(0.0), self.obs_jac[k][0usize]],
+                    [T::constant(0.0), T::constant(1.0), self.obs_jac[k][1usize]],
+                    [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
+                ];
+                for o in 0..3usize {
+                    for i in 0..3usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                let b: [[T; 2usize]; 3usize] = [
+                    [self.jac[k][2usize], self.jac[k][3usize]],
+                    [self.jac[k][4usize], self.jac[k][5usize]],
+                    [T::constant(0.0), T::constant(0.1)],
+                ];
+                let m = [0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k];
+                for i in 0..2usize {
+                    for r in 0..3usize {
+                        grad[m * 2usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 3usize]; 3usize] = [
+                    [T::constant(1.0), T::constant(0.0), self.jac[k][0usize]],
+                    [T::constant(0.0), T::constant(1.0), self.jac[k][1usize]],
+                    [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..3usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..4usize {
+                let previous = if j == 0 {
+                    moves[0][0usize]
+                } else {
+                    moves[j - 1][0usize]
+                };
+                grad[j * 2usize + 0usize]
+                    += [
+                        T::constant(0.2),
+                        T::constant(0.4),
+                        T::constant(0.8),
+                        T::constant(1.6),
+                    ][j] * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.1) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.1) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..4usize {
+                let previous = if j == 0 {
+                    moves[0][1usize]
+                } else {
+                    moves[j - 1][1usize]
+                };
+                grad[j * 2usize + 1usize]
+                    += [
+                        T::constant(0.2),
+                        T::constant(0.4),
+                        T::constant(0.8),
+                        T::constant(1.6),
+                    ][j] * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.1) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.1) * (moves[j][1usize] - previous);
+                }
+            }
+            for j in 0..4usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { moves[0][0usize] } else { moves[j - 1][0usize] };
+                cost
+                    += [
+                        T::constant(0.1),
+                        T::constant(0.2),
+                        T::constant(0.4),
+                        T::constant(0.8),
+                    ][j] * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..4usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { moves[0][1usize] } else { moves[j - 1][1usize] };
+                cost
+                    += [
+                        T::constant(0.1),
+                        T::constant(0.2),
+                        T::constant(0.4),
+                        T::constant(0.8),
+                    ][j] * e * e + T::constant(0.05) * d * d;
+            }
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok((
+                cost,
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    grad[j * 2usize + i]
+                })),
+            ))
+        }
+        fn move_terms_gradient(
+            moves: &[[T; 2usize]; 4usize],
+            reference: &UnicycleBlockedReference<T>,
+        ) -> [[T; 2usize]; 4usize] {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 8usize];
+            for j in 0..4usize {
+                let previous = if j == 0 {
+                    moves[0][0usize]
+                } else {
+                    moves[j - 1][0usize]
+                };
+                grad[j * 2usize + 0usize]
+                    += [
+                        T::constant(0.2),
+                        T::constant(0.4),
+                        T::constant(0.8),
+                        T::constant(1.6),
+                    ][j] * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.1) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.1) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..4usize {
+                let previous = if j == 0 {
+                    moves[0][1usize]
+                } else {
+                    moves[j - 1][1usize]
+                };
+                grad[j * 2usize + 1usize]
+                    += [
+                        T::constant(0.2),
+                        T::constant(0.4),
+                        T::constant(0.8),
+                        T::constant(1.6),
+                    ][j] * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.1) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.1) * (moves[j][1usize] - previous);
+                }
+            }
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i]))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 2usize]; 4usize],
+            state: &UnicycleBlockedState<T>,
+            reference: &UnicycleBlockedReference<T>,
+            params: &UnicycleBlockedParams<T>,
+        ) -> (T, [[T; 3usize]; 15usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
+            for k in 0..15usize {
+                x = UnicycleBlocked::step(
+                    &x,
+                    &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                    &p,
+                );
+                states[k] = x;
+                let obs = UnicycleBlocked::observed(&x, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[2usize] - reference.track[k][2usize];
+                cost += T::constant(0.5) * e * e;
+            }
+            for j in 0..4usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { moves[0][0usize] } else { moves[j - 1][0usize] };
+                cost
+                    += [
+                        T::constant(0.1),
+                        T::constant(0.2),
+                        T::constant(0.4),
+                        T::constant(0.8),
+                    ][j] * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..4usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { moves[0][1usize] } else { moves[j - 1][1usize] };
+                cost
+                    += [
+                        T::constant(0.1),
+                        T::constant(0.2),
+                        T::constant(0.4),
+                        T::constant(0.8),
+                    ][j] * e * e + T::constant(0.05) * d * d;
+            }
+            (cost, states)
+        }
+        fn states(&self) -> [[T; 3usize]; 15usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl UnicycleBlocked {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 5093usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 3199usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 1188usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = true;
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for UnicycleBlocked<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private::Solver::new(
+                    UnicycleBlockedKernels::default(),
+                ),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleBlocked<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [UnicycleBlockedInput<T>; 4usize] {
+            self.solver.moves().map(UnicycleBlockedInput::from_array)
+        }
+        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        pub fn start_moves(&self) -> [UnicycleBlockedInput<T>; 4usize] {
+            self.solver.start_moves().map(UnicycleBlockedInput::from_array)
+        }
+        ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+        pub fn set_moves(&mut self, moves: &[UnicycleBlockedInput<T>; 4usize]) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 8usize, 6usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &UnicycleBlockedState<T>,
+            moves: &[[T; 2usize]; 4usize],
+            reference: &UnicycleBlockedReference<T>,
+            params: &UnicycleBlockedParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 8usize, 6usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &UnicycleBlockedState<T>,
+            moves: &[[T; 2usize]; 4usize],
+            reference: &UnicycleBlockedReference<T>,
+            params: &UnicycleBlockedParams<T>,
+        ) -> T {
+            <UnicycleBlockedKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                4usize,
+                8usize,
+                6usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &UnicycleBlockedState<T>,
+            moves: &[[T; 2usize]; 4usize],
+            reference: &UnicycleBlockedReference<T>,
+            params: &UnicycleBlockedParams<T>,
+        ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
+            <UnicycleBlockedKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                4usize,
+                8usize,
+                6usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <UnicycleBlockedKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                4usize,
+                8usize,
+                6usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 8usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        /// The scaled KKT residual of the last answer's moves with its QP's multipliers
+        /// (the step's `kkt_residual` is that of the point the solve last linearised
+        /// at, which a one-QP solve does not move to): one linearisation and condensing
+        /// ([`Self::GENERATED_OPERATIONS`]). Changes the linearisation, not the moves or
+        /// the warm start.
+        pub fn answer_residual(
+            &mut self,
+            state: &UnicycleBlockedState<T>,
+            reference: &UnicycleBlockedReference<T>,
+            params: &UnicycleBlockedParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            self.solver.answer_residual(state, reference, params)
+        }
+        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &UnicycleBlockedState<T>,
+            reference: &UnicycleBlockedReference<T>,
+            params: &UnicycleBlockedParams<T>,
+        ) -> Result<UnicycleBlockedStep<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_once(
+                    ::mpc_runtime::mpc::WarmStart::Shift,
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for UnicycleBlocked<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 3usize),
+                (a.track.len(), 45usize),
+                (a.input_reference.len(), 2usize),
+                (a.previous_input.len(), 2usize),
+                (a.params.len(), 0usize),
+                (decision.len(), 8usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = UnicycleBlockedReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 3usize + c]
+                })),
+                input: UnicycleBlockedInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: UnicycleBlockedInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = UnicycleBlockedState::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
+            );
+            let params = UnicycleBlockedParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 2usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[8usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 8usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 2usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn reset(&mut self) {
+            UnicycleBlocked::reset(self)
+        }
+    }
+};
+
+/// A unicycle steered by its speed and turn rate.
+///
+///The controller's workspace: its QP (8 variables, 6 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`UnicycleBlockedLooped::solve`] allocates nothing.
+#[derive(Clone, Debug)]
+pub struct UnicycleBlockedLooped<T = f64> {
+    solver: ::mpc_runtime::__private::Solver<
+        T,
+        UnicycleBlockedLoopedKernels<T>,
+        ::mpc_runtime::qp::DenseQpSolver<T, 8usize, 6usize>,
+        2usize,
+        4usize,
+        8usize,
+        8usize,
+        6usize,
+    >,
+}
+///The states of [`UnicycleBlockedLooped`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct UnicycleBlockedLoopedState<S = f64> {
+    ///State `x`.
+    pub x: S,
+    ///State `y`.
+    pub y: S,
+    ///State `theta`.
+    pub theta: S,
+}
+///The inputs of [`UnicycleBlockedLooped`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct UnicycleBlockedLoopedInput<S = f64> {
+    ///Input `v`.
+    pub v: S,
+    ///Input `w`.
+    pub w: S,
+}
+///The run-time parameters of [`UnicycleBlockedLooped`], given at each solve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct UnicycleBlockedLoopedParams<S = f64> {
+    #[doc(hidden)]
+    pub _scalar: ::core::marker::PhantomData<S>,
+}
+///What [`UnicycleBlockedLooped`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..15`), over the columns `[px, py, theta]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct UnicycleBlockedLoopedReference<S = f64> {
+    /// Row `k`: the reference for stage `k + 1`.
+    pub track: [[S; 3usize]; 15usize],
+    /// The input reference of the input weight.
+    pub input: UnicycleBlockedLoopedInput<S>,
+    /// The input applied before this step: the increments' starting point.
+    pub previous_input: UnicycleBlockedLoopedInput<S>,
+}
+///The answer of [`UnicycleBlockedLooped::solve`].
+pub type UnicycleBlockedLoopedStep<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    UnicycleBlockedLoopedInput<T>,
+    [UnicycleBlockedLoopedState<T>; 15usize],
+    4usize,
+    0usize,
+>;
+///The kernels of [`UnicycleBlockedLooped`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct UnicycleBlockedLoopedKernels<T> {
+    xbar: [[T; 3usize]; 16usize],
+    jac: [[T; 6usize]; 15usize],
+    obs: [[T; 3usize]; 15usize],
+    obs_jac: [[T; 2usize]; 15usize],
+    sens: [[T; 8usize]; 3usize],
+    hsum: [[T; 8usize]; 8usize],
+    gsum: [T; 8usize],
+}
+#[allow(clippy::all, unused_variables, unused_mut)]
+const _: () = {
+    impl<S: Copy> UnicycleBlockedLoopedState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 3usize] {
+            [self.x, self.y, self.theta]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 3usize]) -> Self {
+            Self {
+                x: values[0usize],
+                y: values[1usize],
+                theta: values[2usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize>
+    for UnicycleBlockedLoopedState<S> {
+        fn to_array(&self) -> [S; 3usize] {
+            UnicycleBlockedLoopedState::to_array(self)
+        }
+        fn from_array(values: [S; 3usize]) -> Self {
+            UnicycleBlockedLoopedState::from_array(values)
+        }
+    }
+    impl<S: Copy> UnicycleBlockedLoopedInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 2usize] {
+            [self.v, self.w]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 2usize]) -> Self {
+            Self {
+                v: values[0usize],
+                w: values[1usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize>
+    for UnicycleBlockedLoopedInput<S> {
+        fn to_array(&self) -> [S; 2usize] {
+            UnicycleBlockedLoopedInput::to_array(self)
+        }
+        fn from_array(values: [S; 2usize]) -> Self {
+            UnicycleBlockedLoopedInput::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for UnicycleBlockedLoopedParams<S> {
+        fn default() -> Self {
+            Self {
+                _scalar: ::core::marker::PhantomData,
+            }
+        }
+    }
+    impl<S: Copy> UnicycleBlockedLoopedParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 0usize] {
+            []
+        }
+    }
+    impl<S: Copy + Default> UnicycleBlockedLoopedParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 0usize]) -> Self {
+            Self { ..Default::default() }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> UnicycleBlockedLoopedParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for UnicycleBlockedLoopedReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 3usize]; 15usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> UnicycleBlockedLoopedReference<S> {
+        /// The same reference row at every stage.
+        pub fn constant(row: [S; 3usize]) -> Self {
+            Self {
+                track: [row; 15usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl UnicycleBlockedLooped {
+        /// Number of states.
+        pub const STATES: usize = 3usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 2usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 15usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 4usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 3usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 2usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 0usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 8usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 6usize;
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t6: S = t3 * ::mpc_runtime::Scalar::cos(t2);
+            let t8: S = t3 * ::mpc_runtime::Scalar::sin(t2);
+            [t6, t8, t4]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t14: S = t4 * S::constant(0.025);
+            let t15: S = t2 + t14;
+            let t17: S = t3 * ::mpc_runtime::Scalar::cos(t15);
+            let t19: S = t3 * ::mpc_runtime::Scalar::sin(t15);
+            let t29: S = t4 * S::constant(0.05);
+            let t30: S = t2 + t29;
+            let t53: S = S::constant(0.008333333333333333)
+                * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
+            let t54: S = t2 + t53;
+            let t63: S = t14 + t54;
+            let t65: S = t3 * ::mpc_runtime::Scalar::cos(t63);
+            let t67: S = t3 * ::mpc_runtime::Scalar::sin(t63);
+            let t76: S = t29 + t54;
+            let t86: S = x[0]
+                + (t3 * ::mpc_runtime::Scalar::cos(t30)
+                    + (t3 * ::mpc_runtime::Scalar::cos(t2)
+                        + (t17 + t17) * S::constant(2.0)))
+                    * S::constant(0.008333333333333333)
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::cos(t76)
+                        + (t3 * ::mpc_runtime::Scalar::cos(t54)
+                            + S::constant(2.0) * (t65 + t65)));
+            let t92: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::sin(t30)
+                        + (t3 * ::mpc_runtime::Scalar::sin(t2)
+                            + S::constant(2.0) * (t19 + t19)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::sin(t76)
+                        + (t3 * ::mpc_runtime::Scalar::sin(t54)
+                            + S::constant(2.0) * (t67 + t67)));
+            let t93: S = t53 + t54;
+            [t86, t92, t93]
+        }
+        /// The declared outputs.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+        ) -> [S; 2usize] {
+            let t2: S = x[2];
+            let t96: S = x[0] + ::mpc_runtime::Scalar::cos(t2) * S::constant(0.2);
+            let t98: S = x[1] + ::mpc_runtime::Scalar::sin(t2) * S::constant(0.2);
+            [t96, t98]
+        }
+        ///The step and its Jacobian's 6 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> ([S; 3usize], [S; 6usize]) {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t5: S = ::mpc_runtime::Scalar::cos(t2);
+            let t7: S = ::mpc_runtime::Scalar::sin(t2);
+            let t14: S = t4 * S::constant(0.025);
+            let t15: S = t2 + t14;
+            let t16: S = ::mpc_runtime::Scalar::cos(t15);
+            let t17: S = t3 * t16;
+            let t18: S = ::mpc_runtime::Scalar::sin(t15);
+            let t19: S = t3 * t18;
+            let t29: S = t4 * S::constant(0.05);
+            let t30: S = t2 + t29;
+            let t31: S = ::mpc_runtime::Scalar::cos(t30);
+            let t33: S = ::mpc_runtime::Scalar::sin(t30);
+            let t41: S = (t3 * t31 + (t3 * t5 + (t17 + t17) * S::constant(2.0)))
+                * S::constant(0.008333333333333333);
+            let t53: S = S::constant(0.008333333333333333)
+                * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
+            let t54: S = t2 + t53;
+            let t55: S = ::mpc_runtime::Scalar::cos(t54);
+            let t57: S = ::mpc_runtime::Scalar::sin(t54);
+            let t63: S = t14 + t54;
+            let t64: S = ::mpc_runtime::Scalar::cos(t63);
+            let t65: S = t3 * t64;
+            let t66: S = ::mpc_runtime::Scalar::sin(t63);
+            let t67: S = t3 * t66;
+            let t76: S = t29 + t54;
+            let t77: S = ::mpc_runtime::Scalar::cos(t76);
+            let t79: S = ::mpc_runtime::Scalar::sin(t76);
+            let t85: S = S::constant(0.008333333333333333)
+                * (t3 * t77 + (t3 * t55 + S::constant(2.0) * (t65 + t65)));
+            let t86: S = x[0] + t41 + t85;
+            let t92: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t3 * t33 + (t3 * t7 + S::constant(2.0) * (t19 + t19)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t79 + (t3 * t57 + S::constant(2.0) * (t67 + t67)));
+            let t93: S = t53 + t54;
+            let t104: S = -t18;
+            let t105: S = t3 * t104;
+            let t108: S = -t33;
+            let t115: S = -t57;
+            let t120: S = -t66;
+            let t121: S = t3 * t120;
+            let t128: S = -t79;
+            let t135: S = S::constant(0.008333333333333333)
+                * (t3 * t108 + (t3 * -t7 + S::constant(2.0) * (t105 + t105)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t128 + (t3 * t115 + S::constant(2.0) * (t121 + t121)));
+            let t136: S = t41 + t85;
+            let t170: S = S::constant(0.008333333333333333)
+                * (t31 + (t5 + S::constant(2.0) * (t16 + t16)))
+                + S::constant(0.008333333333333333)
+                    * (t77 + (t55 + S::constant(2.0) * (t64 + t64)));
+            let t176: S = S::constant(0.008333333333333333)
+                * (t33 + (t7 + S::constant(2.0) * (t18 + t18)))
+                + S::constant(0.008333333333333333)
+                    * (t79 + (t57 + S::constant(2.0) * (t66 + t66)));
+            let t178: S = t3 * (S::constant(0.025) * t104);
+            let t179: S = t3 * (S::constant(0.025) * t16);
+            let t209: S = t3 * (t120 * S::constant(0.07500000000000001));
+            let t211: S = t3 * (t64 * S::constant(0.07500000000000001));
+            let t230: S = S::constant(0.008333333333333333)
+                * (t3 * (S::constant(0.05) * t108) + S::constant(2.0) * (t178 + t178))
+                + S::constant(0.008333333333333333)
+                    * (t3 * (t128 * S::constant(0.1))
+                        + (t3 * (S::constant(0.05) * t115)
+                            + S::constant(2.0) * (t209 + t209)));
+            let t236: S = S::constant(0.008333333333333333)
+                * (t3 * (S::constant(0.05) * t31) + S::constant(2.0) * (t179 + t179))
+                + S::constant(0.008333333333333333)
+                    * (t3 * (t77 * S::constant(0.1))
+                        + (t3 * (S::constant(0.05) * t55)
+                            + S::constant(2.0) * (t211 + t211)));
+            ([t86, t92, t93], [t135, t136, t170, t230, t176, t236])
+        }
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+        ) -> ([S; 3usize], [S; 2usize]) {
+            let t2: S = x[2];
+            let t7: S = ::mpc_runtime::Scalar::sin(t2);
+            let t95: S = ::mpc_runtime::Scalar::cos(t2) * S::constant(0.2);
+            let t96: S = x[0] + t95;
+            let t98: S = x[1] + t7 * S::constant(0.2);
+            let t237: S = S::constant(0.2) * -t7;
+            ([t96, t98, t2], [t237, t95])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t96: S = x[0] + ::mpc_runtime::Scalar::cos(t2) * S::constant(0.2);
+            let t98: S = x[1] + ::mpc_runtime::Scalar::sin(t2) * S::constant(0.2);
+            [t96, t98, t2]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for UnicycleBlockedLooped<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "UnicycleBlockedLooped",
+            states: &["x", "y", "theta"],
+            inputs: &["v", "w"],
+            params: &[],
+            outputs: &["px", "py"],
+            prediction: 15usize,
+            control: 4usize,
+            blocks: &[1usize, 2usize, 4usize, 8usize],
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::Output(0usize),
+                ::mpc_runtime::mpc::Quantity::Output(1usize),
+                ::mpc_runtime::mpc::Quantity::State(2usize),
+            ],
+            track: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::Output(0usize),
+                    ::mpc_runtime::mpc::Quantity::Output(0usize),
+                    10f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::Output(1usize),
+                    ::mpc_runtime::mpc::Quantity::Output(1usize),
+                    10f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    0.5f64,
+                ),
+            ],
+            terminal: &[],
+            terminal_lqr: None,
+            zero_order_hold: None,
+            input_weight: &[0.1f64, 0.1f64],
+            input_per_stage: true,
+            input_rate_weight: &[0.05f64, 0.05f64],
+            input_rate_between_moves: true,
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
+                    soft: None,
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-1.5f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
+                    soft: None,
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::MoveRate(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-0.6f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(0.6f64),
+                    soft: None,
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::MoveRate(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-0.6f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(0.6f64),
+                    soft: None,
+                },
+            ],
+            penalties: &[],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Ltv {
+                warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+            },
+        };
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&UnicycleBlockedLooped::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&UnicycleBlockedLooped::outputs(&x, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            panic!("{} has no penalty {j}", "UnicycleBlockedLooped")
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for UnicycleBlockedLoopedKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+                sens: [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 3usize],
+                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 8usize],
+                gsum: [<T as ::mpc_runtime::Real>::ZERO; 8usize],
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private::Kernels<T, 2usize, 4usize, 8usize, 6usize>
+    for UnicycleBlockedLoopedKernels<T> {
+        type State = UnicycleBlockedLoopedState<T>;
+        type Reference = UnicycleBlockedLoopedReference<T>;
+        type Params = UnicycleBlockedLoopedParams<T>;
+        type States = [[T; 3usize]; 15usize];
+        const LINEARIZATION_OPERATIONS: usize = UnicycleBlockedLooped::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = UnicycleBlockedLooped::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = UnicycleBlockedLooped::OBJECTIVE_OPERATIONS;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 6usize>) {
+            for j in 1..4usize {
+                let r = 0usize + (j - 1) * 2usize + 0usize;
+                qp.a[r][j * 2usize + 0usize] = <T as ::mpc_runtime::Real>::ONE;
+                qp.a[r][(j - 1) * 2usize + 0usize] = -<T as ::mpc_runtime::Real>::ONE;
+            }
+            for j in 1..4usize {
+                let r = 0usize + (j - 1) * 2usize + 1usize;
+                qp.a[r][j * 2usize + 1usize] = <T as ::mpc_runtime::Real>::ONE;
+                qp.a[r][(j - 1) * 2usize + 1usize] = -<T as ::mpc_runtime::Real>::ONE;
+            }
+        }
+        fn check(
+            state: &UnicycleBlockedLoopedState<T>,
+            reference: &UnicycleBlockedLoopedReference<T>,
+            params: &UnicycleBlockedLoopedParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 2usize]; 4usize],
+            state: &UnicycleBlockedLoopedState<T>,
+            reference: &UnicycleBlockedLoopedReference<T>,
+            params: &UnicycleBlockedLoopedParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..15usize {
+                let u = moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]];
+                let (next, jac) = UnicycleBlockedLooped::linearize(
+                    &self.xbar[k],
+                    &u,
+                    &p,
+                );
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+                let (obs, obs_jac) = UnicycleBlockedLooped::observe(&next, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[2usize] - reference.track[k][2usize];
+                cost += T::constant(0.5) * e * e;
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..4usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { moves[0][0usize] } else { moves[j - 1][0usize] };
+                cost
+                    += [
+                        T::constant(0.1),
+                        T::constant(0.2),
+                        T::constant(0.4),
+                        T::constant(0.8),
+                    ][j] * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..4usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { moves[0][1usize] } else { moves[j - 1][1usize] };
+                cost
+                    += [
+                        T::constant(0.1),
+                        T::constant(0.2),
+                        T::constant(0.4),
+                        T::constant(0.8),
+                    ][j] * e * e + T::constant(0.05) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 6usize>,
+            moves: &[[T; 2usize]; 4usize],
+            reference: &UnicycleBlockedLoopedReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c0: T = moves[0][0];
+                let c1: T = moves[0][1];
+                let c2: T = moves[1][0];
+                let c3: T = moves[1][1];
+                let c4: T = moves[2][0];
+                let c5: T = moves[2][1];
+                let c6: T = moves[3][0];
+                let c7: T = moves[3][1];
+                let c8: T = uref[0];
+                let c9: T = uref[1];
+                let c32: T = c2 * T::constant(-0.1);
+                let c33: T = c8 * T::constant(-0.2)
+                    + c0 * T::constant(0.30000000000000004) + c32;
+                let c36: T = c3 * T::constant(-0.1);
+                let c37: T = c9 * T::constant(-0.2)
+                    + c1 * T::constant(0.30000000000000004) + c36;
+                let c42: T = c4 * T::constant(-0.1);
+                let c43: T = c8 * T::constant(-0.4) + c0 * T::constant(-0.1)
+                    + c2 * T::constant(0.6) + c42;
+                let c48: T = c5 * T::constant(-0.1);
+                let c49: T = c9 * T::constant(-0.4) + c1 * T::constant(-0.1)
+                    + c3 * T::constant(0.6) + c48;
+                let c53: T = c4 + (c8 * T::constant(-0.8) + c32)
+                    + c6 * T::constant(-0.1);
+                let c57: T = c5 + (c9 * T::constant(-0.8) + c36)
+                    + c7 * T::constant(-0.1);
+                let c60: T = c8 * T::constant(-1.6) + c42
+                    + c6 * T::constant(1.7000000000000002);
+                let c63: T = c9 * T::constant(-1.6) + c48
+                    + c7 * T::constant(1.7000000000000002);
+                self.gsum[0] = c33;
+                self.gsum[1] = c37;
+                self.gsum[2] = c43;
+                self.gsum[3] = c49;
+                self.gsum[4] = c53;
+                self.gsum[5] = c57;
+                self.gsum[6] = c60;
+                self.gsum[7] = c63;
+            }
+            self.hsum[0][0] = T::constant(0.30000000000000004);
+            self.hsum[1][0] = T::constant(0.0);
+            self.hsum[1][1] = T::constant(0.30000000000000004);
+            self.hsum[2][0] = T::constant(-0.1);
+            self.hsum[2][1] = T::constant(0.0);
+            self.hsum[2][2] = T::constant(0.6);
+            self.hsum[3][0] = T::constant(0.0);
+            self.hsum[3][1] = T::constant(-0.1);
+            self.hsum[3][2] = T::constant(0.0);
+            self.hsum[3][3] = T::constant(0.6);
+            self.hsum[4][0] = T::constant(0.0);
+            self.hsum[4][1] = T::constant(0.0);
+            self.hsum[4][2] = T::constant(-0.1);
+            self.hsum[4][3] = T::constant(0.0);
+            self.hsum[4][4] = T::constant(1.0);
+            self.hsum[5][0] = T::constant(0.0);
+            self.hsum[5][1] = T::constant(0.0);
+            self.hsum[5][2] = T::constant(0.0);
+            self.hsum[5][3] = T::constant(-0.1);
+            self.hsum[5][4] = T::constant(0.0);
+            self.hsum[5][5] = T::constant(1.0);
+            self.hsum[6][0] = T::constant(0.0);
+            self.hsum[6][1] = T::constant(0.0);
+            self.hsum[6][2] = T::constant(0.0);
+            self.hsum[6][3] = T::constant(0.0);
+            self.hsum[6][4] = T::constant(-0.1);
+            self.hsum[6][5] = T::constant(0.0);
+            self.hsum[6][6] = T::constant(1.7000000000000002);
+            self.hsum[7][0] = T::constant(0.0);
+            self.hsum[7][1] = T::constant(0.0);
+            self.hsum[7][2] = T::constant(0.0);
+            self.hsum[7][3] = T::constant(0.0);
+            self.hsum[7][4] = T::constant(0.0);
+            self.hsum[7][5] = T::constant(-0.1);
+            self.hsum[7][6] = T::constant(0.0);
+            self.hsum[7][7] = T::constant(1.7000000000000002);
+            self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 3usize];
+            for k in 0..14usize {
+                {
+                    let c25: T = self.sens[2][0];
+                    let c26: T = self.sens[2][1];
+                    let c27: T = self.sens[2][2];
+                    let c28: T = self.sens[2][3];
+                    let c29: T = self.sens[2][4];
+                    let c30: T = self.sens[2][5];
+                    let c31: T = self.sens[2][6];
+                    let c32: T = self.sens[2][7];
+                    let c77: T = if [0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k] == 0
+                    {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c78: T = if [0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k] == 1
+                    {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c79: T = if [0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k] == 2
+                    {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c80: T = if [0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k] == 3
+                    {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c82: T = self.jac[k][0];
+                    let c83: T = self.jac[k][1];
+                    let c84: T = self.jac[k][2];
+                    let c85: T = self.jac[k][3];
+                    let c86: T = self.jac[k][4];
+                    let c87: T = self.jac[k][5];
+                    let c92: T = self.obs_jac[k][0];
+                    let c93: T = self.obs_jac[k][1];
+                    let c100: T = self.sens[0][0] + c25 * c82 + c77 * c84;
+                    let c104: T = self.sens[0][1] + c26 * c82 + c77 * c85;
+                    let c108: T = self.sens[0][2] + c27 * c82 + c78 * c84;
+                    let c112: T = self.sens[0][3] + c28 * c82 + c78 * c85;
+                    let c116: T = self.sens[0][4] + c29 * c82 + c79 * c84;
+                    let c120: T = self.sens[0][5] + c30 * c82 + c79 * c85;
+                    let c124: T = self.sens[0][6] + c31 * c82 + c80 * c84;
+                    let c128: T = self.sens[0][7] + c32 * c82 + c80 * c85;
+                    let c132: T = self.sens[1][0] + c25 * c83 + c77 * c86;
+                    let c136: T = self.sens[1][1] + c26 * c83 + c77 * c87;
+                    let c140: T = self.sens[1][2] + c27 * c83 + c78 * c86;
+                    let c144: T = self.sens[1][3] + c28 * c83 + c78 * c87;
+                    let c148: T = self.sens[1][4] + c29 * c83 + c79 * c86;
+                    let c152: T = self.sens[1][5] + c30 * c83 + c79 * c87;
+                    let c156: T = self.sens[1][6] + c31 * c83 + c80 * c86;
+                    let c160: T = self.sens[1][7] + c32 * c83 + c80 * c87;
+                    let c162: T = c26 + c77 * T::constant(0.1);
+                    let c164: T = c28 + c78 * T::constant(0.1);
+                    let c166: T = c30 + c79 * T::constant(0.1);
+                    let c168: T = c32 + c80 * T::constant(0.1);
+                    let c170: T = c100 + c25 * c92;
+                    let c172: T = c104 + c92 * c162;
+                    let c174: T = c108 + c27 * c92;
+                    let c176: T = c112 + c92 * c164;
+                    let c178: T = c116 + c29 * c92;
+                    let c180: T = c120 + c92 * c166;
+                    let c182: T = c124 + c31 * c92;
+                    let c184: T = c128 + c92 * c168;
+                    let c202: T = c132 + c25 * c93;
+                    let c204: T = c136 + c93 * c162;
+                    let c206: T = c140 + c27 * c93;
+                    let c208: T = c144 + c93 * c164;
+                    let c210: T = c148 + c29 * c93;
+                    let c212: T = c152 + c93 * c166;
+                    let c214: T = c156 + c31 * c93;
+                    let c216: T = c160 + c93 * c168;
+                    let c249: T = self.obs[k][0] - reference.track[k][0];
+                    let c251: T = c170 * T::constant(20.0);
+                    let c256: T = c172 * T::constant(20.0);
+                    let c263: T = c174 * T::constant(20.0);
+                    let c272: T = c176 * T::constant(20.0);
+                    let c283: T = c178 * T::constant(20.0);
+                    let c296: T = c180 * T::constant(20.0);
+                    let c311: T = c182 * T::constant(20.0);
+                    let c328: T = c184 * T::constant(20.0);
+                    let c347: T = self.obs[k][1] - reference.track[k][1];
+                    let c348: T = c202 * T::constant(20.0);
+                    let c353: T = c204 * T::constant(20.0);
+                    let c360: T = c206 * T::constant(20.0);
+                    let c369: T = c208 * T::constant(20.0);
+                    let c380: T = c210 * T::constant(20.0);
+                    let c393: T = c212 * T::constant(20.0);
+                    let c408: T = c214 * T::constant(20.0);
+                    let c425: T = c216 * T::constant(20.0);
+                    let c444: T = self.obs[k][2] - reference.track[k][2];
+                    let c446: T = self.gsum[0] + c249 * c251 + c347 * c348 + c25 * c444;
+                    let c448: T = self.hsum[0][0] + c170 * c251 + c202 * c348
+                        + c25 * c25;
+                    let c450: T = self.gsum[1] + c249 * c256 + c347 * c353 + c162 * c444;
+                    let c452: T = self.hsum[1][0] + c170 * c256 + c202 * c353
+                        + c25 * c162;
+                    let c454: T = self.hsum[1][1] + c172 * c256 + c204 * c353
+                        + c162 * c162;
+                    let c456: T = self.gsum[2] + c249 * c263 + c347 * c360 + c27 * c444;
+                    let c458: T = self.hsum[2][0] + c170 * c263 + c202 * c360
+                        + c25 * c27;
+                    let c460: T = self.hsum[2][1] + c172 * c263 + c204 * c360
+                        + c27 * c162;
+                    let c462: T = self.hsum[2][2] + c174 * c263 + c206 * c360
+                        + c27 * c27;
+                    let c464: T = self.gsum[3] + c249 * c272 + c347 * c369 + c164 * c444;
+                    let c466: T = self.hsum[3][0] + c170 * c272 + c202 * c369
+                        + c25 * c164;
+                    let c468: T = self.hsum[3][1] + c172 * c272 + c204 * c369
+                        + c162 * c164;
+                    let c470: T = self.hsum[3][2] + c174 * c272 + c206 * c369
+                        + c27 * c164;
+                    let c472: T = self.hsum[3][3] + c176 * c272 + c208 * c369
+                        + c164 * c164;
+                    let c474: T = self.gsum[4] + c249 * c283 + c347 * c380 + c29 * c444;
+                    let c476: T = self.hsum[4][0] + c170 * c283 + c202 * c380
+                        + c25 * c29;
+                    let c478: T = self.hsum[4][1] + c172 * c283 + c204 * c380
+                        + c29 * c162;
+                    let c480: T = self.hsum[4][2] + c174 * c283 + c206 * c380
+                        + c27 * c29;
+                    let c482: T = self.hsum[4][3] + c176 * c283 + c208 * c380
+                        + c29 * c164;
+                    let c484: T = self.hsum[4][4] + c178 * c283 + c210 * c380
+                        + c29 * c29;
+                    let c486: T = self.gsum[5] + c249 * c296 + c347 * c393 + c166 * c444;
+                    let c488: T = self.hsum[5][0] + c170 * c296 + c202 * c393
+                        + c25 * c166;
+                    let c490: T = self.hsum[5][1] + c172 * c296 + c204 * c393
+                        + c162 * c166;
+                    let c492: T = self.hsum[5][2] + c174 * c296 + c206 * c393
+                        + c27 * c166;
+                    let c494: T = self.hsum[5][3] + c176 * c296 + c208 * c393
+                        + c164 * c166;
+                    let c496: T = self.hsum[5][4] + c178 * c296 + c210 * c393
+                        + c29 * c166;
+                    let c498: T = self.hsum[5][5] + c180 * c296 + c212 * c393
+                        + c166 * c166;
+                    let c500: T = self.gsum[6] + c249 * c311 + c347 * c408 + c31 * c444;
+                    let c502: T = self.hsum[6][0] + c170 * c311 + c202 * c408
+                        + c25 * c31;
+                    let c504: T = self.hsum[6][1] + c172 * c311 + c204 * c408
+                        + c31 * c162;
+                    let c506: T = self.hsum[6][2] + c174 * c311 + c206 * c408
+                        + c27 * c31;
+                    let c508: T = self.hsum[6][3] + c176 * c311 + c208 * c408
+                        + c31 * c164;
+                    let c510: T = self.hsum[6][4] + c178 * c311 + c210 * c408
+                        + c29 * c31;
+                    let c512: T = self.hsum[6][5] + c180 * c311 + c212 * c408
+                        + c31 * c166;
+                    let c514: T = self.hsum[6][6] + c182 * c311 + c214 * c408
+                        + c31 * c31;
+                    let c516: T = self.gsum[7] + c249 * c328 + c347 * c425 + c168 * c444;
+                    let c518: T = self.hsum[7][0] + c170 * c328 + c202 * c425
+                        + c25 * c168;
+                    let c520: T = self.hsum[7][1] + c172 * c328 + c204 * c425
+                        + c162 * c168;
+                    let c522: T = self.hsum[7][2] + c174 * c328 + c206 * c425
+                        + c27 * c168;
+                    let c524: T = self.hsum[7][3] + c176 * c328 + c208 * c425
+                        + c164 * c168;
+                    let c526: T = self.hsum[7][4] + c178 * c328 + c210 * c425
+                        + c29 * c168;
+                    let c528: T = self.hsum[7][5] + c180 * c328 + c212 * c425
+                        + c166 * c168;
+                    let c530: T = self.hsum[7][6] + c182 * c328 + c214 * c425
+                        + c31 * c168;
+                    let c532: T = self.hsum[7][7] + c184 * c328 + c216 * c425
+                        + c168 * c168;
+                    self.sens[0][0] = c100;
+                    self.sens[0][1] = c104;
+                    self.sens[0][2] = c108;
+                    self.sens[0][3] = c112;
+                    self.sens[0][4] = c116;
+                    self.sens[0][5] = c120;
+                    self.sens[0][6] = c124;
+                    self.sens[0][7] = c128;
+                    self.sens[1][0] = c132;
+                    self.sens[1][1] = c136;
+                    self.sens[1][2] = c140;
+                    self.sens[1][3] = c144;
+                    self.sens[1][4] = c148;
+                    self.sens[1][5] = c152;
+                    self.sens[1][6] = c156;
+                    self.sens[1][7] = c160;
+                    self.sens[2][0] = c25;
+                    self.sens[2][1] = c162;
+                    self.sens[2][2] = c27;
+                    self.sens[2][3] = c164;
+                    self.sens[2][4] = c29;
+                    self.sens[2][5] = c166;
+                    self.sens[2][6] = c31;
+                    self.sens[2][7] = c168;
+                    self.hsum[0][0] = c448;
+                    self.hsum[1][0] = c452;
+                    self.hsum[1][1] = c454;
+                    self.hsum[2][0] = c458;
+                    self.hsum[2][1] = c460;
+                    self.hsum[2][2] = c462;
+                    self.hsum[3][0] = c466;
+                    self.hsum[3][1] = c468;
+                    self.hsum[3][2] = c470;
+                    self.hsum[3][3] = c472;
+                    self.hsum[4][0] = c476;
+                    self.hsum[4][1] = c478;
+                    self.hsum[4][2] = c480;
+                    self.hsum[4][3] = c482;
+                    self.hsum[4][4] = c484;
+                    self.hsum[5][0] = c488;
+                    self.hsum[5][1] = c490;
+                    self.hsum[5][2] = c492;
+                    self.hsum[5][3] = c494;
+                    self.hsum[5][4] = c496;
+                    self.hsum[5][5] = c498;
+                    self.hsum[6][0] = c502;
+                    self.hsum[6][1] = c504;
+                    self.hsum[6][2] = c506;
+                    self.hsum[6][3] = c508;
+                    self.hsum[6][4] = c510;
+                    self.hsum[6][5] = c512;
+                    self.hsum[6][6] = c514;
+                    self.hsum[7][0] = c518;
+                    self.hsum[7][1] = c520;
+                    self.hsum[7][2] = c522;
+                    self.hsum[7][3] = c524;
+                    self.hsum[7][4] = c526;
+                    self.hsum[7][5] = c528;
+                    self.hsum[7][6] = c530;
+                    self.hsum[7][7] = c532;
+                    self.gsum[0] = c446;
+                    self.gsum[1] = c450;
+                    self.gsum[2] = c456;
+                    self.gsum[3] = c464;
+                    self.gsum[4] = c474;
+                    self.gsum[5] = c486;
+                    self.gsum[6] = c500;
+                    self.gsum[7] = c516;
+                }
+            }
+            {
+                let k: usize = 14usize;
+                {
+                    {
+                        let c25: T = self.sens[2][0];
+                        let c26: T = self.sens[2][1];
+                        let c27: T = self.sens[2][2];
+                        let c28: T = self.sens[2][3];
+                        let c29: T = self.sens[2][4];
+                        let c30: T = self.sens[2][5];
+                        let c31: T = self.sens[2][6];
+                        let c32: T = self.sens[2][7];
+                        let c77: T = if [0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]
+                            == 0
+                        {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c78: T = if [0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]
+                            == 1
+                        {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c79: T = if [0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]
+                            == 2
+                        {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c80: T = if [0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]
+                            == 3
+                        {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c82: T = self.jac[k][0];
+                        let c83: T = self.jac[k][1];
+                        let c84: T = self.jac[k][2];
+                        let c85: T = self.jac[k][3];
+                        let c86: T = self.jac[k][4];
+                        let c87: T = self.jac[k][5];
+                        let c92: T = self.obs_jac[k][0];
+                        let c93: T = self.obs_jac[k][1];
+                        let c100: T = self.sens[0][0] + c25 * c82 + c77 * c84;
+                        let c104: T = self.sens[0][1] + c26 * c82 + c77 * c85;
+                        let c108: T = self.sens[0][2] + c27 * c82 + c78 * c84;
+                        let c112: T = self.sens[0][3] + c28 * c82 + c78 * c85;
+                        let c116: T = self.sens[0][4] + c29 * c82 + c79 * c84;
+                        let c120: T = self.sens[0][5] + c30 * c82 + c79 * c85;
+                        let c124: T = self.sens[0][6] + c31 * c82 + c80 * c84;
+                        let c128: T = self.sens[0][7] + c32 * c82 + c80 * c85;
+                        let c132: T = self.sens[1][0] + c25 * c83 + c77 * c86;
+                        let c136: T = self.sens[1][1] + c26 * c83 + c77 * c87;
+                        let c140: T = self.sens[1][2] + c27 * c83 + c78 * c86;
+                        let c144: T = self.sens[1][3] + c28 * c83 + c78 * c87;
+                        let c148: T = self.sens[1][4] + c29 * c83 + c79 * c86;
+                        let c152: T = self.sens[1][5] + c30 * c83 + c79 * c87;
+                        let c156: T = self.sens[1][6] + c31 * c83 + c80 * c86;
+                        let c160: T = self.sens[1][7] + c32 * c83 + c80 * c87;
+                        let c162: T = c26 + c77 * T::constant(0.1);
+                        let c164: T = c28 + c78 * T::constant(0.1);
+                        let c166: T = c30 + c79 * T::constant(0.1);
+                        let c168: T = c32 + c80 * T::constant(0.1);
+                        let c170: T = c100 + c25 * c92;
+                        let c172: T = c104 + c92 * c162;
+                        let c174: T = c108 + c27 * c92;
+                        let c176: T = c112 + c92 * c164;
+                        let c178: T = c116 + c29 * c92;
+                        let c180: T = c120 + c92 * c166;
+                        let c182: T = c124 + c31 * c92;
+                        let c184: T = c128 + c92 * c168;
+                        let c202: T = c132 + c25 * c93;
+                        let c204: T = c136 + c93 * c162;
+                        let c206: T = c140 + c27 * c93;
+                        let c208: T = c144 + c93 * c164;
+                        let c210: T = c148 + c29 * c93;
+                        let c212: T = c152 + c93 * c166;
+                        let c214: T = c156 + c31 * c93;
+                        let c216: T = c160 + c93 * c168;
+                        let c249: T = self.obs[k][0] - reference.track[k][0];
+                        let c251: T = c170 * T::constant(20.0);
+                        let c256: T = c172 * T::constant(20.0);
+                        let c263: T = c174 * T::constant(20.0);
+                        let c272: T = c176 * T::constant(20.0);
+                        let c283: T = c178 * T::constant(20.0);
+                        let c296: T = c180 * T::constant(20.0);
+                        let c311: T = c182 * T::constant(20.0);
+                        let c328: T = c184 * T::constant(20.0);
+                        let c347: T = self.obs[k][1] - reference.track[k][1];
+                        let c348: T = c202 * T::constant(20.0);
+                        let c353: T = c204 * T::constant(20.0);
+                        let c360: T = c206 * T::constant(20.0);
+                        let c369: T = c208 * T::constant(20.0);
+                        let c380: T = c210 * T::constant(20.0);
+                        let c393: T = c212 * T::constant(20.0);
+                        let c408: T = c214 * T::constant(20.0);
+                        let c425: T = c216 * T::constant(20.0);
+                        let c444: T = self.obs[k][2] - reference.track[k][2];
+                        let c446: T = self.gsum[0] + c249 * c251 + c347 * c348
+                            + c25 * c444;
+                        let c448: T = self.hsum[0][0] + c170 * c251 + c202 * c348
+                            + c25 * c25;
+                        let c450: T = self.gsum[1] + c249 * c256 + c347 * c353
+                            + c162 * c444;
+                        let c452: T = self.hsum[1][0] + c170 * c256 + c202 * c353
+                            + c25 * c162;
+                        let c454: T = self.hsum[1][1] + c172 * c256 + c204 * c353
+                            + c162 * c162;
+                        let c456: T = self.gsum[2] + c249 * c263 + c347 * c360
+                            + c27 * c444;
+                        let c458: T = self.hsum[2][0] + c170 * c263 + c202 * c360
+                            + c25 * c27;
+                        let c460: T = self.hsum[2][1] + c172 * c263 + c204 * c360
+                            + c27 * c162;
+                        let c462: T = self.hsum[2][2] + c174 * c263 + c206 * c360
+                            + c27 * c27;
+                        let c464: T = self.gsum[3] + c249 * c272 + c347 * c369
+                            + c164 * c444;
+                        let c466: T = self.hsum[3][0] + c170 * c272 + c202 * c369
+                            + c25 * c164;
+                        let c468: T = self.hsum[3][1] + c172 * c272 + c204 * c369
+                            + c162 * c164;
+                        let c470: T = self.hsum[3][2] + c174 * c272 + c206 * c369
+                            + c27 * c164;
+                        let c472: T = self.hsum[3][3] + c176 * c272 + c208 * c369
+                            + c164 * c164;
+                        let c474: T = self.gsum[4] + c249 * c283 + c347 * c380
+                            + c29 * c444;
+                        let c476: T = self.hsum[4][0] + c170 * c283 + c202 * c380
+                            + c25 * c29;
+                        let c478: T = self.hsum[4][1] + c172 * c283 + c204 * c380
+                            + c29 * c162;
+                        let c480: T = self.hsum[4][2] + c174 * c283 + c206 * c380
+                            + c27 * c29;
+                        let c482: T = self.hsum[4][3] + c176 * c283 + c208 * c380
+                            + c29 * c164;
+                        let c484: T = self.hsum[4][4] + c178 * c283 + c210 * c380
+                            + c29 * c29;
+                        let c486: T = self.gsum[5] + c249 * c296 + c347 * c393
+                            + c166 * c444;
+                        let c488: T = self.hsum[5][0] + c170 * c296 + c202 * c393
+                            + c25 * c166;
+                        let c490: T = self.hsum[5][1] + c172 * c296 + c204 * c393
+                            + c162 * c166;
+                        let c492: T = self.hsum[5][2] + c174 * c296 + c206 * c393
+                            + c27 * c166;
+                        let c494: T = self.hsum[5][3] + c176 * c296 + c208 * c393
+                            + c164 * c166;
+                        let c496: T = self.hsum[5][4] + c178 * c296 + c210 * c393
+                            + c29 * c166;
+                        let c498: T = self.hsum[5][5] + c180 * c296 + c212 * c393
+                            + c166 * c166;
+                        let c500: T = self.gsum[6] + c249 * c311 + c347 * c408
+                            + c31 * c444;
+                        let c502: T = self.hsum[6][0] + c170 * c311 + c202 * c408
+                            + c25 * c31;
+                        let c504: T = self.hsum[6][1] + c172 * c311 + c204 * c408
+                            + c31 * c162;
+                        let c506: T = self.hsum[6][2] + c174 * c311 + c206 * c408
+                            + c27 * c31;
+                        let c508: T = self.hsum[6][3] + c176 * c311 + c208 * c408
+                            + c31 * c164;
+                        let c510: T = self.hsum[6][4] + c178 * c311 + c210 * c408
+                            + c29 * c31;
+                        let c512: T = self.hsum[6][5] + c180 * c311 + c212 * c408
+                            + c31 * c166;
+                        let c514: T = self.hsum[6][6] + c182 * c311 + c214 * c408
+                            + c31 * c31;
+                        let c516: T = self.gsum[7] + c249 * c328 + c347 * c425
+                            + c168 * c444;
+                        let c518: T = self.hsum[7][0] + c170 * c328 + c202 * c425
+                            + c25 * c168;
+                        let c520: T = self.hsum[7][1] + c172 * c328 + c204 * c425
+                            + c162 * c168;
+                        let c522: T = self.hsum[7][2] + c174 * c328 + c206 * c425
+                            + c27 * c168;
+                        let c524: T = self.hsum[7][3] + c176 * c328 + c208 * c425
+                            + c164 * c168;
+                        let c526: T = self.hsum[7][4] + c178 * c328 + c210 * c425
+                            + c29 * c168;
+                        let c528: T = self.hsum[7][5] + c180 * c328 + c212 * c425
+                            + c166 * c168;
+                        let c530: T = self.hsum[7][6] + c182 * c328 + c214 * c425
+                            + c31 * c168;
+                        let c532: T = self.hsum[7][7] + c184 * c328 + c216 * c425
+                            + c168 * c168;
+                        self.sens[0][0] = c100;
+                        self.sens[0][1] = c104;
+                        self.sens[0][2] = c108;
+                        self.sens[0][3] = c112;
+                        self.sens[0][4] = c116;
+                        self.sens[0][5] = c120;
+                        self.sens[0][6] = c124;
+                        self.sens[0][7] = c128;
+                        self.sens[1][0] = c132;
+                        self.sens[1][1] = c136;
+                        self.sens[1][2] = c140;
+                        self.sens[1][3] = c144;
+                        self.sens[1][4] = c148;
+                        self.sens[1][5] = c152;
+                        self.sens[1][6] = c156;
+                        self.sens[1][7] = c160;
+                        self.sens[2][0] = c25;
+                        self.sens[2][1] = c162;
+                        self.sens[2][2] = c27;
+                        self.sens[2][3] = c164;
+                        self.sens[2][4] = c29;
+                        self.sens[2][5] = c166;
+                        self.sens[2][6] = c31;
+                        self.sens[2][7] = c168;
+                        self.hsum[0][0] = c448;
+                        self.hsum[1][0] = c452;
+                        self.hsum[1][1] = c454;
+                        self.hsum[2][0] = c458;
+                        self.hsum[2][1] = c460;
+                        self.hsum[2][2] = c462;
+                        self.hsum[3][0] = c466;
+                        self.hsum[3][1] = c468;
+                        self.hsum[3][2] = c470;
+                        self.hsum[3][3] = c472;
+                        self.hsum[4][0] = c476;
+                        self.hsum[4][1] = c478;
+                        self.hsum[4][2] = c480;
+                        self.hsum[4][3] = c482;
+                        self.hsum[4][4] = c484;
+                        self.hsum[5][0] = c488;
+                        self.hsum[5][1] = c490;
+                        self.hsum[5][2] = c492;
+                        self.hsum[5][3] = c494;
+                        self.hsum[5][4] = c496;
+                        self.hsum[5][5] = c498;
+                        self.hsum[6][0] = c502;
+                        self.hsum[6][1] = c504;
+                        self.hsum[6][2] = c506;
+                        self.hsum[6][3] = c508;
+                        self.hsum[6][4] = c510;
+                        self.hsum[6][5] = c512;
+                        self.hsum[6][6] = c514;
+                        self.hsum[7][0] = c518;
+                        self.hsum[7][1] = c520;
+                        self.hsum[7][2] = c522;
+                        self.hsum[7][3] = c524;
+                        self.hsum[7][4] = c526;
+                        self.hsum[7][5] = c528;
+                        self.hsum[7][6] = c530;
+                        self.hsum[7][7] = c532;
+                        self.gsum[0] = c446;
+                        self.gsum[1] = c450;
+                        self.gsum[2] = c456;
+                        self.gsum[3] = c464;
+                        self.gsum[4] = c474;
+                        self.gsum[5] = c486;
+                        self.gsum[6] = c500;
+                        self.gsum[7] = c516;
+                    }
+                }
+            }
+            for a in 0..8usize {
+                for b in 0..=a {
+                    qp.h[a][b] = self.hsum[a][b];
+                    qp.h[b][a] = self.hsum[a][b];
+                }
+            }
+            for a in 0..8usize {
+                qp.g[a] = self.gsum[a];
+            }
+        }
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 6usize>,
+            reference: &UnicycleBlockedLoopedReference<T>,
+            params: &UnicycleBlockedLoopedParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 2usize] = [T::constant(0.0), T::constant(-1.5)];
+            let hi: [T; 2usize] = [T::constant(1.0), T::constant(1.5)];
+            for j in 0..4usize {
+                for i in 0..2usize {
+                    qp.lb[j * 2usize + i] = lo[i];
+                    qp.ub[j * 2usize + i] = hi[i];
+                }
+            }
+            for j in 1..4usize {
+                qp.lba[0usize + (j - 1) * 2usize + 0usize] = T::constant(-0.6);
+            }
+            for j in 1..4usize {
+                qp.uba[0usize + (j - 1) * 2usize + 0usize] = T::constant(0.6);
+            }
+            for j in 1..4usize {
+                qp.lba[0usize + (j - 1) * 2usize + 1usize] = T::constant(-0.6);
+            }
+            for j in 1..4usize {
+                qp.uba[0usize + (j - 1) * 2usize + 1usize] = T::constant(0.6);
+            }
+        }
+        fn increment_limits(
+            params: &UnicycleBlockedLoopedParams<T>,
+        ) -> [(T, T); 2usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 2usize], [T; 2usize]) = (
+                [T::constant(-0.6), T::constant(-0.6)],
+                [T::constant(0.6), T::constant(0.6)],
+            );
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
+        }
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 2usize]; 4usize],
+            state: &UnicycleBlockedLoopedState<T>,
+            reference: &UnicycleBlockedLoopedReference<T>,
+            params: &UnicycleBlockedLoopedParams<T>,
+        ) -> Result<(T, [[T; 2usize]; 4usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..15usize {
+                let (next, jac) = UnicycleBlockedLooped::linearize(
+                    &self.xbar[k],
+                    &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = UnicycleBlockedLooped::observe(&next, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[2usize] - reference.track[k][2usize];
+                cost += T::constant(0.5) * e * e;
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 8usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            for k in (0..15usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+                dy[0usize]
+                    += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += T::constant(20.0) * (obs[1usize] - reference.track[k][1usize]);
+                dy[2usize]
+                    += T::constant(1.0) * (obs[2usize] - reference.track[k][2usize]);
+                let c: [[T; 3usize]; 3usize] = [
+                    [T::constant(1.0), T::constant(0.0), self.obs_jac[k][0usize]],
+                    [T::constant(0.0), T::constant(1.0), self.obs_jac[k][1usize]],
+                    [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
+                ];
+                for o in 0..3usize {
+                    for i in 0..3usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                let b: [[T; 2usize]; 3usize] = [
+                    [self.jac[k][2usize], self.jac[k][3usize]],
+                    [self.jac[k][4usize], self.jac[k][5usize]],
+                    [T::constant(0.0), T::constant(0.1)],
+                ];
+                let m = [0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k];
+                for i in 0..2usize {
+                    for r in 0..3usize {
+                        grad[m * 2usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 3usize]; 3usize] = [
+                    [T::constant(1.0), T::constant(0.0), self.jac[k][0usize]],
+                    [T::constant(0.0), T::constant(1.0), self.jac[k][1usize]],
+                    [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..3usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..4usize {
+                let previous = if j == 0 {
+                    moves[0][0usize]
+                } else {
+                    moves[j - 1][0usize]
+                };
+                grad[j * 2usize + 0usize]
+                    += [
+                        T::constant(0.2),
+                        T::constant(0.4),
+                        T::constant(0.8),
+                        T::constant(1.6),
+                    ][j] * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.1) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.1) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..4usize {
+                let previous = if j == 0 {
+                    moves[0][1usize]
+                } else {
+                    moves[j - 1][1usize]
+                };
+                grad[j * 2usize + 1usize]
+                    += [
+                        T::constant(0.2),
+                        T::constant(0.4),
+                        T::constant(0.8),
+                        T::constant(1.6),
+                    ][j] * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.1) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.1) * (moves[j][1usize] - previous);
+                }
+            }
+            for j in 0..4usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { moves[0][0usize] } else { moves[j - 1][0usize] };
+                cost
+                    += [
+                        T::constant(0.1),
+                        T::constant(0.2),
+                        T::constant(0.4),
+                        T::constant(0.8),
+                    ][j] * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..4usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { moves[0][1usize] } else { moves[j - 1][1usize] };
+                cost
+                    += [
+                        T::constant(0.1),
+                        T::constant(0.2),
+                        T::constant(0.4),
+                        T::constant(0.8),
+                    ][j] * e * e + T::constant(0.05) * d * d;
+            }
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok((
+                cost,
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    grad[j * 2usize + i]
+                })),
+            ))
+        }
+        fn move_terms_gradient(
+            moves: &[[T; 2usize]; 4usize],
+            reference: &UnicycleBlockedLoopedReference<T>,
+        ) -> [[T; 2usize]; 4usize] {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 8usize];
+            for j in 0..4usize {
+                let previous = if j == 0 {
+                    moves[0][0usize]
+                } else {
+                    moves[j - 1][0usize]
+                };
+                grad[j * 2usize + 0usize]
+                    += [
+                        T::constant(0.2),
+                        T::constant(0.4),
+                        T::constant(0.8),
+                        T::constant(1.6),
+                    ][j] * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.1) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.1) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..4usize {
+                let previous = if j == 0 {
+                    moves[0][1usize]
+                } else {
+                    moves[j - 1][1usize]
+                };
+                grad[j * 2usize + 1usize]
+                    += [
+                        T::constant(0.2),
+                        T::constant(0.4),
+                        T::constant(0.8),
+                        T::constant(1.6),
+                    ][j] * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.1) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.1) * (moves[j][1usize] - previous);
+                }
+            }
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i]))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 2usize]; 4usize],
+            state: &UnicycleBlockedLoopedState<T>,
+            reference: &UnicycleBlockedLoopedReference<T>,
+            params: &UnicycleBlockedLoopedParams<T>,
+        ) -> (T, [[T; 3usize]; 15usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
+            for k in 0..15usize {
+                x = UnicycleBlockedLooped::step(
+                    &x,
+                    &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                    &p,
+                );
+                states[k] = x;
+                let obs = UnicycleBlockedLooped::observed(&x, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[2usize] - reference.track[k][2usize];
+                cost += T::constant(0.5) * e * e;
+            }
+            for j in 0..4usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { moves[0][0usize] } else { moves[j - 1][0usize] };
+                cost
+                    += [
+                        T::constant(0.1),
+                        T::constant(0.2),
+                        T::constant(0.4),
+                        T::constant(0.8),
+                    ][j] * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..4usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { moves[0][1usize] } else { moves[j - 1][1usize] };
+                cost
+                    += [
+                        T::constant(0.1),
+                        T::constant(0.2),
+                        T::constant(0.4),
+                        T::constant(0.8),
+                    ][j] * e * e + T::constant(0.05) * d * d;
+            }
+            (cost, states)
+        }
+        fn states(&self) -> [[T; 3usize]; 15usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl UnicycleBlockedLooped {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 8300usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 3199usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 1188usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = false;
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for UnicycleBlockedLooped<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private::Solver::new(
+                    UnicycleBlockedLoopedKernels::default(),
+                ),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleBlockedLooped<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [UnicycleBlockedLoopedInput<T>; 4usize] {
+            self.solver.moves().map(UnicycleBlockedLoopedInput::from_array)
+        }
+        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        pub fn start_moves(&self) -> [UnicycleBlockedLoopedInput<T>; 4usize] {
+            self.solver.start_moves().map(UnicycleBlockedLoopedInput::from_array)
+        }
+        ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+        pub fn set_moves(&mut self, moves: &[UnicycleBlockedLoopedInput<T>; 4usize]) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 8usize, 6usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &UnicycleBlockedLoopedState<T>,
+            moves: &[[T; 2usize]; 4usize],
+            reference: &UnicycleBlockedLoopedReference<T>,
+            params: &UnicycleBlockedLoopedParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 8usize, 6usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &UnicycleBlockedLoopedState<T>,
+            moves: &[[T; 2usize]; 4usize],
+            reference: &UnicycleBlockedLoopedReference<T>,
+            params: &UnicycleBlockedLoopedParams<T>,
+        ) -> T {
+            <UnicycleBlockedLoopedKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                4usize,
+                8usize,
+                6usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &UnicycleBlockedLoopedState<T>,
+            moves: &[[T; 2usize]; 4usize],
+            reference: &UnicycleBlockedLoopedReference<T>,
+            params: &UnicycleBlockedLoopedParams<T>,
+        ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
+            <UnicycleBlockedLoopedKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                4usize,
+                8usize,
+                6usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <UnicycleBlockedLoopedKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                4usize,
+                8usize,
+                6usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 8usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        /// The scaled KKT residual of the last answer's moves with its QP's multipliers
+        /// (the step's `kkt_residual` is that of the point the solve last linearised
+        /// at, which a one-QP solve does not move to): one linearisation and condensing
+        /// ([`Self::GENERATED_OPERATIONS`]). Changes the linearisation, not the moves or
+        /// the warm start.
+        pub fn answer_residual(
+            &mut self,
+            state: &UnicycleBlockedLoopedState<T>,
+            reference: &UnicycleBlockedLoopedReference<T>,
+            params: &UnicycleBlockedLoopedParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            self.solver.answer_residual(state, reference, params)
+        }
+        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &UnicycleBlockedLoopedState<T>,
+            reference: &UnicycleBlockedLoopedReference<T>,
+            params: &UnicycleBlockedLoopedParams<T>,
+        ) -> Result<UnicycleBlockedLoopedStep<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_once(
+                    ::mpc_runtime::mpc::WarmStart::Shift,
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for UnicycleBlockedLooped<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 3usize),
+                (a.track.len(), 45usize),
+                (a.input_reference.len(), 2usize),
+                (a.previous_input.len(), 2usize),
+                (a.params.len(), 0usize),
+                (decision.len(), 8usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = UnicycleBlockedLoopedReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 3usize + c]
+                })),
+                input: UnicycleBlockedLoopedInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: UnicycleBlockedLoopedInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = UnicycleBlockedLoopedState::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
+            );
+            let params = UnicycleBlockedLoopedParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 2usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[8usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 8usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 2usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn reset(&mut self) {
+            UnicycleBlockedLooped::reset(self)
         }
     }
 };

@@ -1287,6 +1287,7 @@ const _: () = {
             outputs: &[],
             prediction: 25usize,
             control: 3usize,
+            blocks: &[1usize, 1usize, 23usize],
             reference: &[
                 ::mpc_runtime::mpc::Quantity::State(0usize),
                 ::mpc_runtime::mpc::Quantity::State(1usize),
@@ -1307,7 +1308,9 @@ const _: () = {
             terminal_lqr: None,
             zero_order_hold: None,
             input_weight: &[0.001f64, 0.01f64],
+            input_per_stage: false,
             input_rate_weight: &[0f64, 0f64],
+            input_rate_between_moves: false,
             bounds: &[
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
@@ -1443,7 +1446,7 @@ const _: () = {
             let mut finite_model = true;
             self.xbar[0] = state.to_array();
             for k in 0..25usize {
-                let u = moves[k.min(2usize)];
+                let u = moves[k.min(2)];
                 let (next, jac) = Vessel::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
@@ -2095,11 +2098,7 @@ const _: () = {
             let mut finite_model = true;
             self.xbar[0] = state.to_array();
             for k in 0..25usize {
-                let (next, jac) = Vessel::linearize(
-                    &self.xbar[k],
-                    &moves[k.min(2usize)],
-                    &p,
-                );
+                let (next, jac) = Vessel::linearize(&self.xbar[k], &moves[k.min(2)], &p);
                 self.jac[k] = jac;
                 let (obs, obs_jac) = Vessel::observe(&next, &p);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -2183,7 +2182,7 @@ const _: () = {
                     [self.jac[k][28usize], self.jac[k][29usize]],
                     [self.jac[k][30usize], self.jac[k][31usize]],
                 ];
-                let m = k.min(2usize);
+                let m = k.min(2);
                 for i in 0..2usize {
                     for r in 0..6usize {
                         grad[m * 2usize + i] += b[r][i] * lambda[r];
@@ -2332,7 +2331,7 @@ const _: () = {
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 25usize];
             for k in 0..25usize {
-                x = Vessel::step(&x, &moves[k.min(2usize)], &p);
+                x = Vessel::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
                 let obs = Vessel::observed(&x, &p);
                 let e = obs[0usize] - reference.track[k][0usize];

@@ -10,7 +10,7 @@
 //!          + sum_{j=0..Nc-1} sum_i R_i (u_{j,i} - uref_i)^2              input, once per move
 //!          + sum_{j=0..Nc-1} sum_i W_i (u_{j,i} - u_{j-1,i})^2           rate, u_{-1} = previous
 //!          + sum_slacks  (w s + w * SOFT_L2_PER_L1 * s^2)                soft bounds
-//! subject to x_{k+1} = F(x_k, u_{m(k)}, p),  m(k) = min(k, Nc - 1)      move blocking
+//! subject to x_{k+1} = F(x_k, u_{m(k)}, p),  m(k) the block of stage k    move blocking
 //!            hard input bounds on every move, hard increment bounds on u_j - u_{j-1}
 //!            lo - s <= y(x_k) <= hi + s,  s >= 0, k = 1..Np              soft bounds
 //! ```
@@ -150,6 +150,9 @@ pub enum Quantity {
     Input(usize),
     /// The increment of input `k`: against the previous applied input, then between moves.
     InputRate(usize),
+    /// The increment of input `k` between consecutive moves only (`between moves`): the
+    /// first move is free of the previous input.
+    MoveRate(usize),
 }
 
 /// A bound's value.
@@ -320,6 +323,9 @@ pub struct Description {
     pub prediction: usize,
     /// Control moves `Nc`.
     pub control: usize,
+    /// The stages each move is held, in order, summing to `Np`: `control = Nc` holds `Nc - 1`
+    /// moves one stage each and the last to the end, `control = [1, 1, 2, 4]` says them.
+    pub blocks: &'static [usize],
     /// The quantities with a reference column, in the column order of the reference window.
     pub reference: &'static [Quantity],
     /// Stage tracking terms (stages `1..Np`).
@@ -337,8 +343,12 @@ pub struct Description {
     pub zero_order_hold: Option<f64>,
     /// Input weights, one per input (applied once per move), against the input reference.
     pub input_weight: &'static [f64],
+    /// `input weight .. per stage`: each move's input term times its block's length.
+    pub input_per_stage: bool,
     /// Increment weights, one per input.
     pub input_rate_weight: &'static [f64],
+    /// `input_rate weight .. between moves`: no increment term against the previous input.
+    pub input_rate_between_moves: bool,
     /// Bounds, in declaration order.
     pub bounds: &'static [Bound],
     /// Stage penalties (on `x_1..x_Np`), in declaration order: the run-time array each sums
@@ -351,6 +361,29 @@ pub struct Description {
 }
 
 impl Description {
+    /// The move stage `k` applies (stage `k` produces `x_{k+1}`, `k = 0..Np-1`).
+    pub fn move_of(&self, k: usize) -> usize {
+        let mut end = 0;
+        for (j, len) in self.blocks.iter().enumerate() {
+            end += len;
+            if k < end {
+                return j;
+            }
+        }
+        self.control - 1
+    }
+
+    /// The weight of input `i`'s term at move `j`: its input weight, times the block's length
+    /// for `per stage`.
+    pub fn move_input_weight(&self, j: usize, i: usize) -> f64 {
+        let length = if self.input_per_stage {
+            self.blocks[j]
+        } else {
+            1
+        };
+        self.input_weight[i] * length as f64
+    }
+
     /// The column of `q` in the reference window.
     pub fn reference_column(&self, q: Quantity) -> Option<usize> {
         self.reference.iter().position(|r| *r == q)

@@ -333,6 +333,69 @@ fn unicycle_agrees_with_the_witness() {
     );
 }
 
+/// Explicit blocks (`control = [1, 2, 4, 8]`), unrolled and looped, with input weights per
+/// stage and increments between moves only (weights and bounds): each stage applies its
+/// block's move, in the generated condensing and in the witness's blocking rows.
+#[test]
+fn blocked_unicycles_agree_with_the_witness() {
+    assert_eq!(
+        <UnicycleBlocked as Model>::DESCRIPTION.blocks,
+        &[1, 2, 4, 8]
+    );
+    // The predicted states are the hand-written model under each move held for its block.
+    let mut c = Box::new(UnicycleBlocked::new());
+    let reference = UnicycleBlockedReference::constant([2.0, 0.2, 0.1]);
+    let state = UnicycleBlockedState {
+        x: 0.0,
+        y: 0.0,
+        theta: 0.1,
+    };
+    let step = c.solve(&state, &reference, &Default::default()).unwrap();
+    // From standing (the previous input 0), the first move leaves the previous input by
+    // more than the increment bound allows between moves, and the later moves do not.
+    let v: Vec<f64> = step.moves.iter().map(|m| m.v).collect();
+    assert!(v[0] > 0.6, "first move {v:?}");
+    assert!(
+        v.windows(2).all(|p| (p[1] - p[0]).abs() <= 0.6 + 1e-9),
+        "{v:?}"
+    );
+    let mut x = state.to_array();
+    for (k, m) in [0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3]
+        .into_iter()
+        .enumerate()
+    {
+        x = unicycle(&x, &step.moves[m].to_array());
+        assert!(close(&step.states[k].to_array(), &x), "stage {}", k + 1);
+    }
+    let four_moves = || {
+        unicycle_cases().prop_map(|mut case| {
+            case.start_moves.push(case.start_moves[2].clone());
+            case
+        })
+    };
+    for t in [
+        agree(100, four_moves(), &mut *Box::new(UnicycleBlocked::new())),
+        agree(
+            100,
+            four_moves(),
+            &mut *Box::new(UnicycleBlockedLooped::new()),
+        ),
+    ] {
+        assert!(
+            t.input_active * 4 >= t.cases,
+            "input bounds active in too few cases"
+        );
+        assert!(
+            t.rate_active * 4 >= t.cases,
+            "increment bounds active in too few cases"
+        );
+        assert!(
+            t.none_active * 20 >= t.cases,
+            "too few cases without an active bound"
+        );
+    }
+}
+
 #[test]
 fn rate_limited_agrees_with_the_witness() {
     let mut c = Box::new(RateLimited::new());

@@ -673,6 +673,17 @@ fn exact_hessians_are_the_objectives() {
 /// linearly here, and `tol = 1e-12` is near rounding).
 #[test]
 fn cstr_converges_where_its_gradients_are_small() {
+    // The controller's workspace is 1.4 MB (200 stages), made by value before it is boxed:
+    // more than a test thread's 2 MB stack holds beside the solve and the witness.
+    std::thread::Builder::new()
+        .stack_size(64 << 20)
+        .spawn(cstr_closed_loop)
+        .expect("a thread")
+        .join()
+        .unwrap_or_else(|e| std::panic::resume_unwind(e));
+}
+
+fn cstr_closed_loop() {
     let mut c = Box::new(Cstr::new());
     let (mut x, mut previous) = ([0.8, 0.5, 134.14, 130.0], [0.0, 0.0]);
     let (mut worst, mut iterations) = (0.0f64, 0);

@@ -22,7 +22,7 @@ use mpc_generated::obstacle_unicycle::ObstacleUnicycle;
 use mpc_generated::quadrotor::Quadrotor;
 use mpc_generated::rate_limited::RateLimited;
 use mpc_generated::soft_circle::SoftCircle;
-use mpc_generated::unicycle::{Unicycle, UnicycleLooped};
+use mpc_generated::unicycle::{Unicycle, UnicycleBlocked, UnicycleLooped};
 use mpc_generated::vessel::Vessel;
 use mpc_runtime::Real;
 use mpc_runtime::mpc::{
@@ -258,7 +258,11 @@ fn check_answer<T: Real>(
             if lo.is_some_and(|l| u < l) || hi.is_some_and(|h| u > h) {
                 return Err(format!("move {j} input {i} = {u} outside {lo:?}..{hi:?}"));
             }
-            let (lo, hi) = hard_limits(d, Quantity::InputRate(i), &params);
+            let (lo, hi) = match (j, hard_limits(d, Quantity::MoveRate(i), &params)) {
+                // `between moves`: the first move is free of the previous input.
+                (0, _) | (_, (None, None)) => hard_limits(d, Quantity::InputRate(i), &params),
+                (_, limits) => limits,
+            };
             let before = if j == 0 { prev[i] } else { z[(j - 1) * nu + i] };
             let du = u - before;
             let slack = tol * (1.0 + u.abs() + before.abs());
@@ -461,6 +465,7 @@ fn instances() -> Vec<Box<dyn Instance>> {
         of::<f64, SoftCircle>("soft_circle"),
         of::<f64, Unicycle>("unicycle"),
         of::<f64, UnicycleLooped>("unicycle_looped"),
+        of::<f64, UnicycleBlocked>("unicycle_blocked"),
         of::<f64, Vessel>("vessel"),
     ]
 }

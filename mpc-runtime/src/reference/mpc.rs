@@ -6,7 +6,8 @@
 //! differentiated symbolically in the macro), this keeps the problem *uncondensed*: the
 //! states `x_1..x_Np`, one input per stage `u_0..u_{Np-1}` and the slacks are all
 //! variables; the dynamics, linearised with forward-mode dual numbers through the model's
-//! `step`, are equality rows, and so is the move blocking (`u_k = u_{Nc-1}` for `k >= Nc`).
+//! `step`, are equality rows, and so is the move blocking (each stage's input equals its
+//! block's first).
 //! The first increment bound is a row on `u_0` against the previous input. The resulting
 //! sparse QP goes to Clarabel through [`super::qp::solve`].
 
@@ -101,7 +102,7 @@ fn quantity<M: Model>(q: Quantity, x: &[f64], p: &[f64]) -> (f64, Vec<f64>) {
             }
             (value, c)
         }
-        Quantity::Input(_) | Quantity::InputRate(_) => {
+        Quantity::Input(_) | Quantity::InputRate(_) | Quantity::MoveRate(_) => {
             unreachable!("inputs are not functions of the state")
         }
     }
@@ -174,7 +175,7 @@ pub fn solve_at<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> StepSolution {
     let zq = &solution.z;
     let mut z: Vec<f64> = (0..layout.nc)
         .flat_map(|j| (0..layout.nu).map(move |i| (j, i)))
-        .map(|(j, i)| zq[layout.ui(j, i)])
+        .map(|(j, i)| zq[layout.mi(j, i)])
         .collect();
     z.extend((0..layout.nslack).map(|s| zq[layout.si(s)]));
     let states = (1..=layout.np)
@@ -199,9 +200,19 @@ struct Layout {
     np: usize,
     nc: usize,
     nslack: usize,
+    /// The stages each move is held.
+    blocks: &'static [usize],
 }
 
 impl Layout {
+    /// The first stage of move `j`.
+    fn first_stage(&self, j: usize) -> usize {
+        self.blocks[..j].iter().sum()
+    }
+    /// Input `i` of move `j`: the variable of its block's first stage.
+    fn mi(&self, j: usize, i: usize) -> usize {
+        self.ui(self.first_stage(j), i)
+    }
     /// State `i` of `x_k`, `k = 1..Np`.
     fn xi(&self, k: usize, i: usize) -> usize {
         (k - 1) * self.ns + i
@@ -296,7 +307,7 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
     let d: Description = M::DESCRIPTION;
     let (ns, nu, np, nc) = (d.states.len(), d.inputs.len(), d.prediction, d.control);
     let p = &data.params;
-    let stage_input = |k: usize| &moves[k.min(nc - 1)];
+    let stage_input = |k: usize| &moves[d.move_of(k)];
     let mut xbar = vec![data.state.clone()];
     let mut jac = Vec::with_capacity(np);
     for k in 0..np {
@@ -312,9 +323,11 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
         np,
         nc,
         nslack,
+        blocks: d.blocks,
     };
     let xi = |k: usize, i: usize| layout.xi(k, i);
     let ui = |k: usize, i: usize| layout.ui(k, i);
+    let mi = |j: usize, i: usize| layout.mi(j, i);
     let si = |s: usize| layout.si(s);
     let n = ns * np + nu * np + nslack;
     let mut h = vec![vec![0.0; n]; n];
@@ -374,16 +387,19 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
     // Inputs, per move, and increments.
     for j in 0..nc {
         for i in 0..nu {
-            let (w, r) = (d.input_weight[i], d.input_rate_weight[i]);
-            h[ui(j, i)][ui(j, i)] += 2.0 * w;
-            g[ui(j, i)] -= 2.0 * w * data.input_reference[i];
-            h[ui(j, i)][ui(j, i)] += 2.0 * r;
+            let (w, r) = (d.move_input_weight(j, i), d.input_rate_weight[i]);
+            h[mi(j, i)][mi(j, i)] += 2.0 * w;
+            g[mi(j, i)] -= 2.0 * w * data.input_reference[i];
             if j == 0 {
-                g[ui(0, i)] -= 2.0 * r * data.previous_input[i];
+                if !d.input_rate_between_moves {
+                    h[mi(0, i)][mi(0, i)] += 2.0 * r;
+                    g[mi(0, i)] -= 2.0 * r * data.previous_input[i];
+                }
             } else {
-                h[ui(j - 1, i)][ui(j - 1, i)] += 2.0 * r;
-                h[ui(j, i)][ui(j - 1, i)] -= 2.0 * r;
-                h[ui(j - 1, i)][ui(j, i)] -= 2.0 * r;
+                h[mi(j, i)][mi(j, i)] += 2.0 * r;
+                h[mi(j - 1, i)][mi(j - 1, i)] += 2.0 * r;
+                h[mi(j, i)][mi(j - 1, i)] -= 2.0 * r;
+                h[mi(j - 1, i)][mi(j, i)] -= 2.0 * r;
             }
         }
     }
@@ -409,10 +425,14 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
             row(&entries, rhs, rhs);
         }
     }
-    // Move blocking.
-    for k in nc..np {
+    // Move blocking: each stage's input is its block's first.
+    for k in 0..np {
+        let first = layout.first_stage(d.move_of(k));
+        if k == first {
+            continue;
+        }
         for i in 0..nu {
-            row(&[(ui(k, i), 1.0), (ui(nc - 1, i), -1.0)], 0.0, 0.0);
+            row(&[(ui(k, i), 1.0), (ui(first, i), -1.0)], 0.0, 0.0);
         }
     }
     // Bounds, in declaration order; slacks in description order.
@@ -424,20 +444,22 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
             Quantity::Input(i) => {
                 for j in 0..nc {
                     if let Some(lo) = lo {
-                        lb[ui(j, i)] = lb[ui(j, i)].max(lo);
+                        lb[mi(j, i)] = lb[mi(j, i)].max(lo);
                     }
                     if let Some(hi) = hi {
-                        ub[ui(j, i)] = ub[ui(j, i)].min(hi);
+                        ub[mi(j, i)] = ub[mi(j, i)].min(hi);
                     }
                 }
             }
-            Quantity::InputRate(i) => {
+            Quantity::InputRate(i) | Quantity::MoveRate(i) => {
                 let lo = lo.unwrap_or(f64::NEG_INFINITY);
                 let hi = hi.unwrap_or(f64::INFINITY);
                 let u_prev = data.previous_input[i];
-                row(&[(ui(0, i), 1.0)], u_prev + lo, u_prev + hi);
+                if b.quantity == Quantity::InputRate(i) {
+                    row(&[(mi(0, i), 1.0)], u_prev + lo, u_prev + hi);
+                }
                 for j in 1..nc {
-                    row(&[(ui(j, i), 1.0), (ui(j - 1, i), -1.0)], lo, hi);
+                    row(&[(mi(j, i), 1.0), (mi(j - 1, i), -1.0)], lo, hi);
                 }
             }
             Quantity::State(_) | Quantity::Output(_) => {
@@ -498,8 +520,9 @@ fn active_counts(d: &Description, qp: &DenseQpData, z: &[f64], data: &StepData) 
     for b in d.bounds {
         match b.quantity {
             Quantity::Input(_) => {}
-            Quantity::InputRate(_) => {
-                for _ in 0..nc {
+            Quantity::InputRate(_) | Quantity::MoveRate(_) => {
+                let first = usize::from(matches!(b.quantity, Quantity::InputRate(_)));
+                for _ in 0..nc - 1 + first {
                     let v = dot(&qp.a[r]);
                     if near(v, qp.lba[r]) || near(v, qp.uba[r]) {
                         counts.rate += 1;
@@ -532,7 +555,9 @@ fn value_of<M: Model>(q: Quantity, x: &[f64], p: &[f64]) -> f64 {
             M::outputs_into(x, p, &mut y);
             y[k]
         }
-        Quantity::Input(_) | Quantity::InputRate(_) => unreachable!("not a function of x"),
+        Quantity::Input(_) | Quantity::InputRate(_) | Quantity::MoveRate(_) => {
+            unreachable!("not a function of x")
+        }
     }
 }
 
@@ -548,7 +573,7 @@ pub fn objective<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> f64 {
     let terminal = terminal_terms::<M>(p);
     for k in 1..=np {
         let mut next = vec![0.0; ns];
-        step::<M, _>(&x, &moves[(k - 1).min(nc - 1)], p, &mut next);
+        step::<M, _>(&x, &moves[d.move_of(k - 1)], p, &mut next);
         x = next;
         let terms = d
             .track
@@ -587,13 +612,12 @@ pub fn objective<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> f64 {
     for j in 0..nc {
         for i in 0..nu {
             let e = moves[j][i] - data.input_reference[i];
-            let prev = if j == 0 {
-                data.previous_input[i]
-            } else {
-                moves[j - 1][i]
+            let r = match j {
+                0 if d.input_rate_between_moves => 0.0,
+                0 => moves[0][i] - data.previous_input[i],
+                _ => moves[j][i] - moves[j - 1][i],
             };
-            let r = moves[j][i] - prev;
-            cost += d.input_weight[i] * e * e + d.input_rate_weight[i] * r * r;
+            cost += d.move_input_weight(j, i) * e * e + d.input_rate_weight[i] * r * r;
         }
     }
     cost
@@ -611,7 +635,7 @@ fn qp_at<M: Model>(
     let mut z0 = vec![0.0; n];
     let mut x = data.state.clone();
     for k in 0..l.np {
-        let u = &moves[k.min(l.nc - 1)];
+        let u = &moves[M::DESCRIPTION.move_of(k)];
         for i in 0..l.nu {
             z0[l.ui(k, i)] = u[i];
         }
@@ -714,7 +738,7 @@ pub fn sqp<M: Model>(
             break;
         }
         let target: Vec<Vec<f64>> = (0..l.nc)
-            .map(|j| (0..l.nu).map(|i| solution.z[l.ui(j, i)]).collect())
+            .map(|j| (0..l.nu).map(|i| solution.z[l.mi(j, i)]).collect())
             .collect();
         let predicted = qp.objective(&z0) - qp.objective(&solution.z);
         let mut alpha = 1.0;
@@ -772,7 +796,7 @@ pub fn condensed<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> CondensedView
     let expand = |z: &[f64]| -> Vec<f64> {
         let mut w = vec![0.0; nw];
         for k in 0..l.np {
-            let j = k.min(l.nc - 1);
+            let j = M::DESCRIPTION.move_of(k);
             for i in 0..l.nu {
                 w[l.ui(k, i)] = z[j * l.nu + i];
             }

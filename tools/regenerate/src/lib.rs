@@ -12,10 +12,34 @@ use std::time::{Duration, Instant};
 use mpc_codegen::parse::Spec;
 use proc_macro2::TokenStream;
 
+/// Explicit blocks, input weights per stage, increments between moves only.
+macro_rules! BLOCKED_SECTIONS {
+    () => {
+        "horizon { prediction = 15, control = [1, 2, 4, 8] }
+         cost {
+             track [px, py, theta] weight diag(10, 10, 0.5);
+             input weight diag(0.1, 0.1) per stage;
+             input_rate weight 0.05 between moves;
+         }
+         constraints {
+             0 <= v <= 1;
+             -1.5 <= w <= 1.5;
+             -0.6 <= rate(v, w) <= 0.6 between moves;
+         }"
+    };
+}
+const BLOCKED: &str = BLOCKED_SECTIONS!();
+
 /// Variants: (spec file stem, controller name, the sections that replace the spec's of
 /// their kind).
 pub const VARIANTS: &[(&str, &str, &str)] = &[
     ("unicycle", "UnicycleLooped", "unroll never;"),
+    ("unicycle", "UnicycleBlocked", BLOCKED),
+    (
+        "unicycle",
+        "UnicycleBlockedLooped",
+        concat!(BLOCKED_SECTIONS!(), "unroll never;"),
+    ),
     ("asr_tracker", "AsrTrackerUnrolled", "unroll always;"),
     (
         "obstacle_unicycle",

@@ -51,6 +51,8 @@ pub struct Layout {
     pub nc: usize,
     /// Prediction horizon.
     pub np: usize,
+    /// The move each stage applies (stage `k` produces `x_{k+1}`).
+    pub stage_move: Vec<usize>,
     /// Move variables, `nu * nc`.
     pub nuc: usize,
     /// The states and outputs the cost and the soft bounds look at, in first-use order.
@@ -63,12 +65,17 @@ pub struct Layout {
     pub terminal: Vec<Term>,
     /// Input weights.
     pub input_weight: Vec<f64>,
+    /// The stages each move is held, for `per stage` input weights (all 1 otherwise).
+    pub input_weight_scale: Vec<f64>,
     /// Increment weights.
     pub rate_weight: Vec<f64>,
+    /// Whether the first increment term is against the previous input.
+    pub rate_from_previous: bool,
     /// The soft sides, in slack order.
     pub soft: Vec<SoftSide>,
-    /// Increment bounds: input, lower, upper.
-    pub rate: Vec<(usize, Limit, Limit)>,
+    /// Increment bounds: input, lower, upper, and whether the first is against the previous
+    /// input (else between moves only).
+    pub rate: Vec<(usize, Limit, Limit, bool)>,
     /// Input bounds: input, lower, upper.
     pub input_bounds: Vec<(usize, Limit, Limit)>,
     /// The exact Hessian (`sqp(hessian = exact)`): the stages carry second-order
@@ -147,7 +154,8 @@ impl Layout {
                     }
                 }
                 Quantity::Input(i) => input_bounds.push((i, b.lower, b.upper)),
-                Quantity::InputRate(i) => rate.push((i, b.lower, b.upper)),
+                Quantity::InputRate(i) => rate.push((i, b.lower, b.upper, true)),
+                Quantity::MoveRate(i) => rate.push((i, b.lower, b.upper, false)),
             }
         }
         let nu = model.inputs.len();
@@ -155,6 +163,12 @@ impl Layout {
             ns: model.states.len(),
             nu,
             nc: model.control,
+            stage_move: model
+                .blocks
+                .iter()
+                .enumerate()
+                .flat_map(|(j, len)| std::iter::repeat_n(j, *len))
+                .collect(),
             np: model.prediction,
             nuc: nu * model.control,
             observed,
@@ -162,6 +176,18 @@ impl Layout {
             track,
             terminal,
             input_weight: model.cost.input.clone().unwrap_or_else(|| vec![0.0; nu]),
+            input_weight_scale: model
+                .blocks
+                .iter()
+                .map(|len| {
+                    if model.cost.input_per_stage {
+                        *len as f64
+                    } else {
+                        1.0
+                    }
+                })
+                .collect(),
+            rate_from_previous: !model.cost.rate_between_moves,
             rate_weight: model
                 .cost
                 .input_rate
@@ -201,6 +227,12 @@ impl Layout {
 
     /// The move stage `k` (0-based, producing `x_{k+1}`) applies.
     pub fn move_of(&self, k: usize) -> usize {
-        k.min(self.nc - 1)
+        self.stage_move[k]
+    }
+
+    /// Whether the blocks are those of `control = Nc`: one stage per move but the last,
+    /// held to the end (stage `k` applies move `min(k, Nc - 1)`).
+    pub fn last_held(&self) -> bool {
+        (0..self.np).all(|k| self.stage_move[k] == k.min(self.nc - 1))
     }
 }

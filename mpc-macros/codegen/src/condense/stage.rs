@@ -92,17 +92,26 @@ impl<'a> Condenser<'a> {
         for j in 0..l.nc {
             for i in 0..l.nu {
                 let a = j * l.nu + i;
-                let (r, w) = (l.input_weight[i], l.rate_weight[i]);
-                // (u_j - uref)^2 R, (u_j - u_{j-1})^2 W and, from the next move, (u_{j+1} - u_j)^2 W.
+                let (r, w) = (
+                    l.input_weight[i] * l.input_weight_scale[j],
+                    l.rate_weight[i],
+                );
+                // (u_j - uref)^2 R, (u_j - u_{j-1})^2 W (the first against the previous input,
+                // unless between moves only) and, from the next move, (u_{j+1} - u_j)^2 W.
                 let next = if j + 1 < l.nc { w } else { 0.0 };
-                let diag = g.constant(2.0 * (r + w + next));
+                let own = if j > 0 || l.rate_from_previous {
+                    w
+                } else {
+                    0.0
+                };
+                let diag = g.constant(2.0 * (r + own + next));
                 h[lower_index(a, a)] = diag;
                 if j > 0 {
                     h[lower_index(a, a - l.nu)] = g.constant(-2.0 * w);
                 }
                 let rr = g.scale(-2.0 * r, uref[i]);
                 grad[a] = rr;
-                if j == 0 {
+                if j == 0 && l.rate_from_previous {
                     let ww = g.scale(-2.0 * w, uprev[i]);
                     grad[a] = g.add(rr, ww);
                 }

@@ -159,11 +159,21 @@ fn store(place: Place, v: &TokenStream) -> TokenStream {
     }
 }
 
+/// The move stage `k` applies, as an expression of `k`: `k.min(Nc - 1)` when the last move
+/// is held, else a look-up in the block table.
+pub(super) fn stage_move(layout: &Layout) -> TokenStream {
+    if layout.last_held() {
+        let last = index(layout.nc - 1);
+        return quote!(k.min(#last));
+    }
+    let table = layout.stage_move.iter().map(|m| index(*m));
+    quote!([ #( #table ),* ][k])
+}
+
 /// The Rust expression of a placeholder.
 fn source(layout: &Layout, s: Source) -> TokenStream {
     let one = quote!(<T as ::mpc_runtime::Real>::ONE);
     let zero = quote!(<T as ::mpc_runtime::Real>::ZERO);
-    let last = index(layout.nc - 1);
     let nu = layout.nu;
     match s {
         Source::Ubar(c) => {
@@ -212,7 +222,8 @@ fn source(layout: &Layout, s: Source) -> TokenStream {
         }
         Source::Applies(j) => {
             let j = index(j);
-            quote!(if k.min(#last) == #j { #one } else { #zero })
+            let m = stage_move(layout);
+            quote!(if #m == #j { #one } else { #zero })
         }
         Source::PenH(s, j, i) => {
             let (f, i) = (format_ident!("pen{}_h", j), index(i));

@@ -83,19 +83,37 @@ impl Costs {
         let (nu, nc) = (layout.nu, layout.nc);
         let mut moves = TokenStream::new();
         let mut moves_gradient = TokenStream::new();
+        let scaled = layout.input_weight_scale.iter().any(|s| *s != 1.0);
         for i in 0..nu {
             let (r, w) = (layout.input_weight[i], layout.rate_weight[i]);
-            let (r1, w1, r2, w2) = (t(r), t(w), t(2.0 * r), t(2.0 * w));
+            // Per move, for `per stage` input weights.
+            let (r1, r2) = if scaled {
+                let (one, two) = layout
+                    .input_weight_scale
+                    .iter()
+                    .map(|s| (t(r * s), t(2.0 * r * s)))
+                    .unzip::<_, _, Vec<_>, Vec<_>>();
+                (quote!([ #( #one ),* ][j]), quote!([ #( #two ),* ][j]))
+            } else {
+                (t(r), t(2.0 * r))
+            };
+            let (w1, w2) = (t(w), t(2.0 * w));
+            // Without the first increment term, the first move's "previous" is itself.
+            let first = if layout.rate_from_previous {
+                quote!(uprev[#i])
+            } else {
+                quote!(moves[0][#i])
+            };
             moves.extend(quote! {
                 for j in 0..#nc {
                     let e = moves[j][#i] - uref[#i];
-                    let d = moves[j][#i] - if j == 0 { uprev[#i] } else { moves[j - 1][#i] };
+                    let d = moves[j][#i] - if j == 0 { #first } else { moves[j - 1][#i] };
                     cost += #r1 * e * e + #w1 * d * d;
                 }
             });
             moves_gradient.extend(quote! {
                 for j in 0..#nc {
-                    let previous = if j == 0 { uprev[#i] } else { moves[j - 1][#i] };
+                    let previous = if j == 0 { #first } else { moves[j - 1][#i] };
                     grad[j * #nu + #i] += #r2 * (moves[j][#i] - uref[#i]) + #w2 * (moves[j][#i] - previous);
                     if j > 0 {
                         grad[(j - 1) * #nu + #i] -= #w2 * (moves[j][#i] - previous);

@@ -7,7 +7,7 @@ use proc_macro2::TokenStream;
 use quote::{format_ident, quote};
 
 use super::code::constant;
-use super::condensing::CondensingCode;
+use super::condensing::{CondensingCode, stage_move};
 use super::costs::Costs;
 use super::solver::Names;
 use crate::condense::{Entry, Layout, ModelFunctions, PenaltyFunction};
@@ -177,7 +177,7 @@ impl KernelCode<'_> {
             });
         }
         let (rows, nrate) = (layout.slacks(), layout.rate.len());
-        for (t, (i, _, _)) in layout.rate.iter().enumerate() {
+        for (t, (i, _, _, _)) in layout.rate.iter().enumerate() {
             init.extend(quote! {
                 for j in 1..#nc {
                     let r = #rows + (j - 1) * #nrate + #t;
@@ -224,7 +224,7 @@ impl KernelCode<'_> {
     fn linearize(&self) -> TokenStream {
         let (model, layout, f, x) = (self.model, self.layout, self.f, self.x);
         let (name, args, moves_ty) = (&x.name, x.arguments(), x.moves());
-        let (np, last) = (x.np, x.nc - 1);
+        let (np, stage_move) = (x.np, stage_move(self.layout));
         let real = quote!(::mpc_runtime::Real);
         let zero = quote!(<T as #real>::ZERO);
         let simulate = if model.mode == Mode::Qp {
@@ -270,7 +270,7 @@ impl KernelCode<'_> {
             fn linearize(&mut self, moves: &#moves_ty, #args) -> Result<T, ::mpc_runtime::mpc::SolveError> {
                 #prologue
                 for k in 0..#np {
-                    let u = moves[k.min(#last)];
+                    let u = moves[#stage_move];
                     #simulate
                     let (obs, obs_jac) = #name::observe(&next, &p);
                     finite_model = finite_model & finite(&next) & finite(&obs) & finite(&obs_jac);
@@ -358,18 +358,22 @@ impl KernelCode<'_> {
             }
         };
         let (nsoft, nrate) = (layout.slacks(), layout.rate.len());
-        for (t, (i, lo, hi)) in layout.rate.iter().enumerate() {
+        for (t, (i, lo, hi, from_previous)) in layout.rate.iter().enumerate() {
             if let Some(lo) = limit_expr(lo) {
-                body.extend(quote! {
-                    qp.lb[#i] = #real::max(qp.lb[#i], uprev[#i] + #lo);
-                    for j in 1..#nc { qp.lba[#nsoft + (j - 1) * #nrate + #t] = #lo; }
-                });
+                if *from_previous {
+                    body.extend(quote!(qp.lb[#i] = #real::max(qp.lb[#i], uprev[#i] + #lo);));
+                }
+                body.extend(
+                    quote!(for j in 1..#nc { qp.lba[#nsoft + (j - 1) * #nrate + #t] = #lo; }),
+                );
             }
             if let Some(hi) = limit_expr(hi) {
-                body.extend(quote! {
-                    qp.ub[#i] = #real::min(qp.ub[#i], uprev[#i] + #hi);
-                    for j in 1..#nc { qp.uba[#nsoft + (j - 1) * #nrate + #t] = #hi; }
-                });
+                if *from_previous {
+                    body.extend(quote!(qp.ub[#i] = #real::min(qp.ub[#i], uprev[#i] + #hi);));
+                }
+                body.extend(
+                    quote!(for j in 1..#nc { qp.uba[#nsoft + (j - 1) * #nrate + #t] = #hi; }),
+                );
             }
         }
         for (s, side) in layout.soft.iter().enumerate() {
@@ -403,7 +407,13 @@ impl KernelCode<'_> {
     fn increment_limits(&self) -> TokenStream {
         let x = self.x;
         let (nu, params) = (x.nu, &x.params);
-        let (lo, hi) = per_input(&self.layout.rate, nu);
+        let rate: Vec<(usize, Limit, Limit)> = self
+            .layout
+            .rate
+            .iter()
+            .map(|(i, lo, hi, _)| (*i, *lo, *hi))
+            .collect();
+        let (lo, hi) = per_input(&rate, nu);
         quote! {
             fn increment_limits(params: &#params<T>) -> [(T, T); #nu] {
                 let p = params.scalars();
@@ -419,9 +429,9 @@ impl KernelCode<'_> {
     fn gradient(&self) -> TokenStream {
         let (model, f, x) = (self.model, self.f, self.x);
         let (name, args, moves_ty) = (&x.name, x.arguments(), x.moves());
-        let (ns, nu, nc, np, nuc) = (x.ns, x.nu, x.nc, x.np, x.nuc);
+        let (ns, nu, np, nuc) = (x.ns, x.nu, x.np, x.nuc);
         let no = self.layout.observed.len();
-        let last = nc - 1;
+        let stage_move = stage_move(self.layout);
         let real = quote!(::mpc_runtime::Real);
         let zero = quote!(<T as #real>::ZERO);
         let entry_expr = |e: &Entry, place: &dyn Fn(usize) -> TokenStream| match *e {
@@ -480,7 +490,7 @@ impl KernelCode<'_> {
             fn value_and_gradient(&mut self, moves: &#moves_ty, #args) -> Result<(T, #moves_ty), ::mpc_runtime::mpc::SolveError> {
                 #prologue
                 for k in 0..#np {
-                    let (next, jac) = #name::linearize(&self.xbar[k], &moves[k.min(#last)], &p);
+                    let (next, jac) = #name::linearize(&self.xbar[k], &moves[#stage_move], &p);
                     self.jac[k] = jac;
                     let (obs, obs_jac) = #name::observe(&next, &p);
                     #stage
@@ -509,7 +519,7 @@ impl KernelCode<'_> {
                     }
                     #backward
                     let b: [[T; #nu]; #ns] = [ #( #b_rows ),* ];
-                    let m = k.min(#last);
+                    let m = #stage_move;
                     for i in 0..#nu {
                         for r in 0..#ns {
                             grad[m * #nu + i] += b[r][i] * lambda[r];
@@ -558,7 +568,7 @@ impl KernelCode<'_> {
     fn predict(&self) -> TokenStream {
         let (model, f, x) = (self.model, self.f, self.x);
         let (name, args, moves_ty) = (&x.name, x.arguments(), x.moves());
-        let (ns, np, last) = (x.ns, x.np, x.nc - 1);
+        let (ns, np, stage_move) = (x.ns, x.np, stage_move(self.layout));
         let zero = quote!(<T as ::mpc_runtime::Real>::ZERO);
         let penalties: TokenStream = f
             .penalties
@@ -586,7 +596,7 @@ impl KernelCode<'_> {
                 let mut x = state.to_array();
                 let mut states = [[#zero; #ns]; #np];
                 for k in 0..#np {
-                    x = #name::step(&x, &moves[k.min(#last)], &p);
+                    x = #name::step(&x, &moves[#stage_move], &p);
                     states[k] = x;
                     let obs = #name::observed(&x, &p);
                     #stage

@@ -160,6 +160,7 @@ fn description(model: &Model, layout: &Layout) -> TokenStream {
         Quantity::Output(k) => quote!(#rt::Quantity::Output(#k)),
         Quantity::Input(k) => quote!(#rt::Quantity::Input(#k)),
         Quantity::InputRate(k) => quote!(#rt::Quantity::InputRate(#k)),
+        Quantity::MoveRate(k) => quote!(#rt::Quantity::MoveRate(#k)),
     };
     let limit = |l: &Limit| match *l {
         Limit::None => quote!(#rt::Limit::None),
@@ -219,6 +220,8 @@ fn description(model: &Model, layout: &Layout) -> TokenStream {
         quote!((#name, #capacity, &[ #( #fields ),* ]))
     });
     let (np, nc) = (layout.np, layout.nc);
+    let blocks = &model.blocks;
+    let (per_stage, between_moves) = (model.cost.input_per_stage, model.cost.rate_between_moves);
     quote! {
         #rt::Description {
             name: #name,
@@ -228,13 +231,16 @@ fn description(model: &Model, layout: &Layout) -> TokenStream {
             outputs: #outputs,
             prediction: #np,
             control: #nc,
+            blocks: &[ #( #blocks ),* ],
             reference: &[ #( #reference ),* ],
             track: #track,
             terminal: #terminal,
             terminal_lqr: #terminal_lqr,
             zero_order_hold: #zero_order_hold,
             input_weight: &[ #( #iw ),* ],
+            input_per_stage: #per_stage,
             input_rate_weight: &[ #( #rw ),* ],
+            input_rate_between_moves: #between_moves,
             bounds: &[ #( #bounds ),* ],
             penalties: &[ #( #penalties ),* ],
             arrays: &[ #( #arrays ),* ],

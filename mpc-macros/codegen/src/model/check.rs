@@ -199,6 +199,25 @@ pub(super) fn weights(
     }
 }
 
+/// Explicit blocks cover the prediction horizon exactly.
+pub(super) fn blocks_cover_prediction(
+    blocks: &[usize],
+    np: usize,
+    span: Span,
+    errors: &mut Errors,
+) {
+    let total: usize = blocks.iter().sum();
+    if blocks.is_empty() || total != np {
+        errors.push(
+            span,
+            format!(
+                "the blocks' lengths sum to {total}, the prediction horizon is {np}: each move \
+                 is held for its block's stages, and the blocks cover the horizon"
+            ),
+        );
+    }
+}
+
 /// A full weight matrix is `n x n` over its `n` targets, finite, symmetric and positive
 /// semidefinite (its smallest eigenvalue at least `-1e-12` of its largest entry, rounding
 /// of a semidefinite matrix typed in decimals). The matrix, or zeros after an error.

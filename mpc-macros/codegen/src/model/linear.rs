@@ -158,7 +158,7 @@ impl Model {
             .map(|q| match *q {
                 Quantity::Output(k) => lowered.outputs[k],
                 Quantity::State(i) => lowered.states[i],
-                Quantity::Input(_) | Quantity::InputRate(_) => {
+                Quantity::Input(_) | Quantity::InputRate(_) | Quantity::MoveRate(_) => {
                     unreachable!("tracking is on states and outputs")
                 }
             })

@@ -105,8 +105,12 @@ pub struct Cost {
     pub terminal_lqr: Option<OperatingPoint>,
     /// Weight per input, once per control move.
     pub input: Option<Vec<f64>>,
+    /// `per stage`: each move's input term times its block's length.
+    pub input_per_stage: bool,
     /// Weight per input on increments.
     pub input_rate: Option<Vec<f64>>,
+    /// `between moves`: no increment term against the previous input.
+    pub rate_between_moves: bool,
 }
 
 /// A run-time parameter.
@@ -162,8 +166,11 @@ pub struct Model {
     pub discretization: Discretization,
     /// Prediction horizon `Np`.
     pub prediction: usize,
-    /// Control moves `Nc` (the last held to `Np`).
+    /// Control moves `Nc`.
     pub control: usize,
+    /// The stages each move is held, in order, summing to `Np` (by default `Nc - 1` moves of
+    /// one stage and the last held to `Np`).
+    pub blocks: Vec<usize>,
     /// The cost.
     pub cost: Cost,
     /// The bounds.
@@ -286,6 +293,7 @@ impl Model {
             discretization: Discretization::Discrete,
             prediction: 1,
             control: 1,
+            blocks: vec![1],
             cost: Cost::default(),
             bounds: Vec::new(),
             penalties: Vec::new(),
@@ -453,5 +461,6 @@ pub fn quantity_name(model: &Model, q: &Quantity) -> String {
         Quantity::Output(k) => model.outputs[k].0.to_string(),
         Quantity::Input(k) => model.inputs[k].to_string(),
         Quantity::InputRate(k) => format!("rate({})", model.inputs[k]),
+        Quantity::MoveRate(k) => format!("rate({}) between moves", model.inputs[k]),
     }
 }

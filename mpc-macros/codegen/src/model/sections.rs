@@ -11,6 +11,13 @@ use super::{
 use crate::parse::{self, CostTerm, Equation, Expr, Operand, Setting, Weights};
 use mpc_runtime::mpc::{Bound, Limit};
 
+/// The blocks of `control = nc`: `nc - 1` moves of one stage, the last held to `np`.
+pub(super) fn held_last(nc: usize, np: usize) -> Vec<usize> {
+    let mut blocks = vec![1; nc.saturating_sub(1)];
+    blocks.push(np + 1 - nc.min(np));
+    blocks
+}
+
 impl Model {
     /// A run-time parameter: a scalar, or an array with a positive capacity.
     pub(super) fn read_runtime(&self, r: parse::RuntimeParam, errors: &mut Errors) -> Runtime {
@@ -147,8 +154,13 @@ impl Model {
     pub(super) fn set_horizon(&mut self, options: Vec<Setting>, errors: &mut Errors) {
         let mut prediction = None;
         let mut control = None;
+        let mut lengths: Option<(Option<Vec<usize>>, Span)> = None;
         let mut invalid = false;
         for o in &options {
+            if let Some(list) = &o.list {
+                lengths = Some((self.block_lengths(list, errors), o.value.span));
+                continue;
+            }
             let count = horizon_count(o.value.value);
             match (o.name.to_string().as_str(), count) {
                 ("prediction", Some(n)) => prediction = Some((n, o.value.span)),
@@ -173,10 +185,35 @@ impl Model {
             }
             return;
         };
+        self.prediction = np;
+        if let Some((blocks, span)) = lengths {
+            // A length that is not a count is reported; its sum would say nothing more.
+            let Some(blocks) = blocks else {
+                return;
+            };
+            check::blocks_cover_prediction(&blocks, np, span, errors);
+            self.control = blocks.len().max(1);
+            self.blocks = blocks;
+            return;
+        }
         let (nc, nc_span) = control.unwrap_or((np, self.name.span()));
         check::control_within_prediction((np, nc), nc_span, errors);
-        self.prediction = np;
         self.control = nc.min(np);
+        self.blocks = held_last(self.control, np);
+    }
+
+    /// `control = [..]`: each length a positive integer (`None` after an error).
+    fn block_lengths(&self, list: &[parse::Number], errors: &mut Errors) -> Option<Vec<usize>> {
+        let lengths: Vec<Option<usize>> = list.iter().map(|n| horizon_count(n.value)).collect();
+        for (n, len) in list.iter().zip(&lengths) {
+            if len.is_none() {
+                errors.push(
+                    n.span,
+                    "a block's length is a positive integer: the stages its move is held",
+                );
+            }
+        }
+        lengths.into_iter().collect()
     }
 
     /// A diagonal's weights (`input`, `input_rate`): one per input.
@@ -241,6 +278,7 @@ impl Model {
                 continue;
             }
             seen.push(kind.clone());
+            self.read_scope(&t, errors);
             if let Weights::Lqr(point) = &t.weights {
                 self.read_lqr(&t, point, errors);
                 continue;
@@ -283,6 +321,24 @@ impl Model {
                     format!("unknown cost term `{other}`: use `track`, `terminal`, `input` or `input_rate`"),
                 ),
             }
+        }
+    }
+
+    /// A term's `per stage` (input weights) or `between moves` (increment weights).
+    fn read_scope(&mut self, t: &CostTerm, errors: &mut Errors) {
+        let Some((first, _)) = &t.scope else {
+            return;
+        };
+        match (t.kind.to_string().as_str(), first.to_string().as_str()) {
+            ("input", "per") => self.cost.input_per_stage = true,
+            ("input_rate", "between") => self.cost.rate_between_moves = true,
+            (kind, _) => errors.push(
+                first.span(),
+                format!(
+                    "`{kind}` has no scope: `per stage` scales `input` weights by their block's \
+                     length, `between moves` drops `input_rate`'s first term"
+                ),
+            ),
         }
     }
 
@@ -472,8 +528,29 @@ impl Model {
             }
             None => None,
         };
+        let between_moves = c
+            .scope
+            .as_ref()
+            .is_some_and(|(first, _)| first == "between");
+        if let Some((first, _)) = &c.scope
+            && !between_moves
+        {
+            errors.push(
+                first.span(),
+                "a bound's scope is `between moves`, for increments",
+            );
+        }
         for op in &quantities {
-            for quantity in self.bounded(op, errors) {
+            for mut quantity in self.bounded(op, errors) {
+                if between_moves {
+                    match quantity {
+                        Quantity::InputRate(i) => quantity = Quantity::MoveRate(i),
+                        _ => {
+                            let span = c.scope.as_ref().map_or(c.span, |(first, _)| first.span());
+                            errors.push(span, "`between moves` applies to increments: `rate(f)`")
+                        }
+                    }
+                }
                 check::softness(quantity, soft.is_some(), c.span, errors);
                 self.bounds.push(Bound {
                     quantity,

@@ -23,8 +23,9 @@
 //!             | "unroll" ( "always" | "never" ) ";"   (default: by the instance's size)
 //! runtime     = Ident [ "[" int "]" "{" names "}" ]       (a value, or an array of records)
 //! option      = Ident "=" number | "hessian" "=" ( "exact" | "gauss_newton" )   (sqp only)
+//!             | "control" "=" "[" int { "," int } "]"   (block lengths, summing to prediction)
 //!             | "warm_start" "=" ( "shift" | "previous" )                     (ltv, rti, sqp)
-//! term        = Ident [ "[" names "]" ] "weight" weights ";"   (track, terminal, input, ...)
+//! term        = Ident [ "[" names "]" ] "weight" weights [ scope ] ";"   (track, input, ...)
 //!             | "terminal" "lqr" [ "(" Ident "=" number { "," Ident "=" number } ")" ] ";"
 //!                           (the LQR cost beyond the horizon, at an operating point)
 //!             | "penalty" [ "for" Ident "in" Ident ] ":" expr ";"
@@ -32,7 +33,9 @@
 //! weights     = "diag" "(" number { "," number } ")" | number
 //!             | "[" row { "," row } "]"      (a full symmetric matrix, row by row)
 //! row         = "[" number { "," number } "]"
-//! constraint  = operands { "<=" operands } [ "soft" "(" number ")" ] ";"
+//! constraint  = operands { "<=" operands } [ scope ] [ "soft" "(" number ")" ] ";"
+//! scope       = "per" "stage"        (input weights: each move's term times its block length)
+//!             | "between" "moves"    (increments: not the first, against the previous input)
 //! operands    = operand { "," operand }
 //! operand     = number | [ "-" ] Ident | Ident "(" names ")"    (e.g. rate(f1, f2))
 //! names       = Ident { "," Ident } [ "," ]
@@ -89,6 +92,9 @@ pub struct Setting {
     /// A word instead of a number (`hessian = exact`); only `hessian` and `warm_start` take
     /// one.
     pub word: Option<Ident>,
+    /// A list of numbers instead of one (`control = [1, 1, 2, 4, 12]`, the block lengths);
+    /// `value` is then NaN at the list's span.
+    pub list: Option<Vec<Number>>,
 }
 
 /// A run-time parameter: a value, or a fixed-capacity array of records.
@@ -120,6 +126,8 @@ pub struct CostTerm {
     pub weight_keyword: Ident,
     /// The weights.
     pub weights: Weights,
+    /// `per stage` or `between moves` after the weights: the words, as written.
+    pub scope: Option<(Ident, Ident)>,
 }
 
 /// `penalty [for o in array:] expr;`
@@ -170,6 +178,8 @@ pub struct Constraint {
     pub chain: Vec<Vec<Operand>>,
     /// `soft(w)`: the `soft` keyword and the weight.
     pub soft: Option<(Ident, Number)>,
+    /// `between moves` (increment bounds only): the words, as written.
+    pub scope: Option<(Ident, Ident)>,
     /// Where the constraint starts.
     pub span: Span,
 }
@@ -423,6 +433,26 @@ fn parse_setting(input: ParseStream) -> syn::Result<Setting> {
                 span: word.span(),
             },
             word: Some(word),
+            list: None,
+        });
+    }
+    if name == "control" && input.peek(syn::token::Bracket) {
+        let content;
+        let brackets = bracketed!(content in input);
+        let list = terminated(&content, parse_number).map_err(|e| {
+            syn::Error::new(
+                e.span(),
+                "block lengths are numbers: `control = [1, 1, 2, 4]`",
+            )
+        })?;
+        return Ok(Setting {
+            name,
+            value: Number {
+                value: f64::NAN,
+                span: brackets.span.join(),
+            },
+            word: None,
+            list: Some(list),
         });
     }
     let negative = input.peek(Token![-]);
@@ -438,6 +468,7 @@ fn parse_setting(input: ParseStream) -> syn::Result<Setting> {
             span,
         },
         word: None,
+        list: None,
     })
 }
 
@@ -532,6 +563,7 @@ fn parse_cost_term(input: ParseStream) -> syn::Result<CostTerm> {
             targets,
             weight_keyword,
             weights: Weights::Lqr(point),
+            scope: None,
         });
     }
     if weight_keyword != "weight" {
@@ -555,13 +587,36 @@ fn parse_cost_term(input: ParseStream) -> syn::Result<CostTerm> {
     } else {
         Weights::Uniform(parse_number(input).map_err(|e| syn::Error::new(e.span(), MATRIX_FORMS))?)
     };
+    let scope = parse_scope(input)?;
     input.parse::<Token![;]>()?;
     Ok(CostTerm {
         kind,
         targets,
         weight_keyword,
         weights,
+        scope,
     })
+}
+
+/// `per stage` or `between moves`, if written: which stages or moves a term or bound covers.
+fn parse_scope(input: ParseStream) -> syn::Result<Option<(Ident, Ident)>> {
+    if !(input.peek(Ident) && input.peek2(Ident)) {
+        return Ok(None);
+    }
+    let fork = input.fork();
+    let first: Ident = fork.parse()?;
+    if first != "per" && first != "between" {
+        return Ok(None);
+    }
+    let (first, second): (Ident, Ident) = (input.parse()?, input.parse()?);
+    let expected = if first == "per" { "stage" } else { "moves" };
+    if second != expected {
+        return Err(syn::Error::new(
+            second.span(),
+            format!("expected `{first} {expected}`"),
+        ));
+    }
+    Ok(Some((first, second)))
 }
 
 const MATRIX_FORMS: &str =
@@ -625,12 +680,13 @@ fn parse_constraint(input: ParseStream) -> syn::Result<Constraint> {
         }
         break;
     }
+    let scope = parse_scope(input)?;
     let soft = if input.peek(Ident) {
         let kw: Ident = input.parse()?;
         if kw != "soft" {
             return Err(syn::Error::new(
                 kw.span(),
-                "expected `soft(weight)`, `<=` or `;`",
+                "expected `soft(weight)`, `between moves`, `<=` or `;`",
             ));
         }
         let content;
@@ -641,5 +697,10 @@ fn parse_constraint(input: ParseStream) -> syn::Result<Constraint> {
         None
     };
     input.parse::<Token![;]>()?;
-    Ok(Constraint { chain, soft, span })
+    Ok(Constraint {
+        chain,
+        soft,
+        scope,
+        span,
+    })
 }
