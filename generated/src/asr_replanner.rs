@@ -203,7 +203,7 @@ const _: () = {
         }
     }
     impl<S: Copy + Default> AsrReplannerReference<S> {
-        /// The same reference row at every stage.
+        ///The same reference row at every stage: the columns `[x, y, theta]` (the `track` quantities, then the `terminal` ones not among them).
         pub fn constant(row: [S; 3usize]) -> Self {
             Self {
                 track: [row; 15usize],

@@ -209,7 +209,7 @@ const _: () = {
         }
     }
     impl<S: Copy + Default> AsrTrackerReference<S> {
-        /// The same reference row at every stage.
+        ///The same reference row at every stage: the columns `[x, y, theta]` (the `track` quantities, then the `terminal` ones not among them).
         pub fn constant(row: [S; 3usize]) -> Self {
             Self {
                 track: [row; 20usize],
@@ -4604,7 +4604,7 @@ const _: () = {
         }
     }
     impl<S: Copy + Default> AsrTrackerUnrolledReference<S> {
-        /// The same reference row at every stage.
+        ///The same reference row at every stage: the columns `[x, y, theta]` (the `track` quantities, then the `terminal` ones not among them).
         pub fn constant(row: [S; 3usize]) -> Self {
             Self {
                 track: [row; 20usize],

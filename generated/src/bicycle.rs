@@ -151,7 +151,7 @@ const _: () = {
         }
     }
     impl<S: Copy + Default> BicycleReference<S> {
-        /// The same reference row at every stage.
+        ///The same reference row at every stage: the columns `[x, y, psi, v]` (the `track` quantities, then the `terminal` ones not among them).
         pub fn constant(row: [S; 4usize]) -> Self {
             Self {
                 track: [row; 15usize],

@@ -149,7 +149,7 @@ const _: () = {
         }
     }
     impl<S: Copy + Default> CartpoleReference<S> {
-        /// The same reference row at every stage.
+        ///The same reference row at every stage: the columns `[x, theta, xdot, thetadot]` (the `track` quantities, then the `terminal` ones not among them).
         pub fn constant(row: [S; 4usize]) -> Self {
             Self {
                 track: [row; 30usize],

@@ -150,7 +150,7 @@ const _: () = {
         }
     }
     impl<S: Copy + Default> CartpoleLqrReference<S> {
-        /// The same reference row at every stage.
+        ///The same reference row at every stage: the columns `[x, theta, v, omega]` (the `track` quantities, then the `terminal` ones not among them).
         pub fn constant(row: [S; 4usize]) -> Self {
             Self {
                 track: [row; 20usize],

@@ -156,7 +156,7 @@ const _: () = {
         }
     }
     impl<S: Copy + Default> CstrReference<S> {
-        /// The same reference row at every stage.
+        ///The same reference row at every stage: the columns `[c_b]` (the `track` quantities, then the `terminal` ones not among them).
         pub fn constant(row: [S; 1usize]) -> Self {
             Self {
                 track: [row; 20usize],

@@ -148,7 +148,7 @@ const _: () = {
         }
     }
     impl<S: Copy + Default> MassSpringReference<S> {
-        /// The same reference row at every stage.
+        ///The same reference row at every stage: the columns `[x]` (the `track` quantities, then the `terminal` ones not among them).
         pub fn constant(row: [S; 1usize]) -> Self {
             Self {
                 track: [row; 15usize],

@@ -142,7 +142,7 @@ const _: () = {
         }
     }
     impl<S: Copy + Default> MassSpringDamperReference<S> {
-        /// The same reference row at every stage.
+        ///The same reference row at every stage: the columns `[p, v]` (the `track` quantities, then the `terminal` ones not among them).
         pub fn constant(row: [S; 2usize]) -> Self {
             Self {
                 track: [row; 30usize],

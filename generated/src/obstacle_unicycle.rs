@@ -190,7 +190,7 @@ const _: () = {
         }
     }
     impl<S: Copy + Default> ObstacleUnicycleReference<S> {
-        /// The same reference row at every stage.
+        ///The same reference row at every stage: the columns `[x, y]` (the `track` quantities, then the `terminal` ones not among them).
         pub fn constant(row: [S; 2usize]) -> Self {
             Self {
                 track: [row; 15usize],
@@ -2443,7 +2443,7 @@ const _: () = {
         }
     }
     impl<S: Copy + Default> ObstacleUnicycleExactReference<S> {
-        /// The same reference row at every stage.
+        ///The same reference row at every stage: the columns `[x, y]` (the `track` quantities, then the `terminal` ones not among them).
         pub fn constant(row: [S; 2usize]) -> Self {
             Self {
                 track: [row; 15usize],

@@ -161,7 +161,7 @@ const _: () = {
         }
     }
     impl<S: Copy + Default> QuadrotorReference<S> {
-        /// The same reference row at every stage.
+        ///The same reference row at every stage: the columns `[py, pz, phi, vy, vz, omega]` (the `track` quantities, then the `terminal` ones not among them).
         pub fn constant(row: [S; 6usize]) -> Self {
             Self {
                 track: [row; 20usize],

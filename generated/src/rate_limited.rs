@@ -144,7 +144,7 @@ const _: () = {
         }
     }
     impl<S: Copy + Default> RateLimitedReference<S> {
-        /// The same reference row at every stage.
+        ///The same reference row at every stage: the columns `[h1, h2]` (the `track` quantities, then the `terminal` ones not among them).
         pub fn constant(row: [S; 2usize]) -> Self {
             Self {
                 track: [row; 12usize],

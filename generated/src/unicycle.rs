@@ -148,7 +148,7 @@ const _: () = {
         }
     }
     impl<S: Copy + Default> UnicycleReference<S> {
-        /// The same reference row at every stage.
+        ///The same reference row at every stage: the columns `[px, py, theta]` (the `track` quantities, then the `terminal` ones not among them).
         pub fn constant(row: [S; 3usize]) -> Self {
             Self {
                 track: [row; 15usize],
@@ -2031,7 +2031,7 @@ const _: () = {
         }
     }
     impl<S: Copy + Default> UnicycleLoopedReference<S> {
-        /// The same reference row at every stage.
+        ///The same reference row at every stage: the columns `[px, py, theta]` (the `track` quantities, then the `terminal` ones not among them).
         pub fn constant(row: [S; 3usize]) -> Self {
             Self {
                 track: [row; 15usize],
@@ -3446,7 +3446,7 @@ const _: () = {
         }
     }
     impl<S: Copy + Default> UnicycleBlockedReference<S> {
-        /// The same reference row at every stage.
+        ///The same reference row at every stage: the columns `[px, py, theta]` (the `track` quantities, then the `terminal` ones not among them).
         pub fn constant(row: [S; 3usize]) -> Self {
             Self {
                 track: [row; 15usize],
@@ -5654,7 +5654,7 @@ const _: () = {
         }
     }
     impl<S: Copy + Default> UnicycleBlockedLoopedReference<S> {
-        /// The same reference row at every stage.
+        ///The same reference row at every stage: the columns `[px, py, theta]` (the `track` quantities, then the `terminal` ones not among them).
         pub fn constant(row: [S; 3usize]) -> Self {
             Self {
                 track: [row; 15usize],

@@ -168,7 +168,7 @@ const _: () = {
         }
     }
     impl<S: Copy + Default> VesselReference<S> {
-        /// The same reference row at every stage.
+        ///The same reference row at every stage: the columns `[x, y]` (the `track` quantities, then the `terminal` ones not among them).
         pub fn constant(row: [S; 2usize]) -> Self {
             Self {
                 track: [row; 25usize],

@@ -111,6 +111,9 @@ pub struct Shapes {
     pub arrays: Vec<(Ident, usize, Vec<Ident>)>,
     /// The reference window's column names.
     pub columns: Vec<String>,
+    /// Where the columns are defined (the `cost` section), for the compiler's notes on a
+    /// reference row of the wrong width.
+    pub columns_span: proc_macro2::Span,
     /// Prediction horizon.
     pub prediction: usize,
     /// Control moves.
@@ -137,6 +140,7 @@ impl Shapes {
                 .iter()
                 .map(|q| crate::model::quantity_name(model, q))
                 .collect(),
+            columns_span: model.cost.span.unwrap_or_else(|| model.name.span()),
             prediction: layout.np,
             control: layout.nc,
             slacks: layout.slacks(),
@@ -288,6 +292,13 @@ pub fn records(shapes: &Shapes) -> Records {
             pub previous_input: #input<S>,
         }
     });
+    // Named at the `cost` section, where a row of the wrong width's columns are defined.
+    let constant = Ident::new("constant", shapes.columns_span);
+    let constant_doc = format!(
+        "The same reference row at every stage: the columns `[{}]` (the `track` quantities, \
+         then the `terminal` ones not among them).",
+        columns.join(", ")
+    );
     out.impls.extend(quote! {
         impl<S: Copy + Default> Default for #reference<S> {
             fn default() -> Self {
@@ -300,8 +311,8 @@ pub fn records(shapes: &Shapes) -> Records {
         }
 
         impl<S: Copy + Default> #reference<S> {
-            /// The same reference row at every stage.
-            pub fn constant(row: [S; #nr]) -> Self {
+            #[doc = #constant_doc]
+            pub fn #constant(row: [S; #nr]) -> Self {
                 Self { track: [row; #npred], ..Default::default() }
             }
         }

@@ -106,6 +106,7 @@ fn shapes(spec: &Spec) -> Shapes {
         scalars: Vec::new(),
         arrays: Vec::new(),
         columns: Vec::new(),
+        columns_span: spec.name.span(),
         prediction: 1,
         control: 0,
         slacks: 0,

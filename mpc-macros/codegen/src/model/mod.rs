@@ -103,6 +103,8 @@ pub struct Cost {
     pub terminal: Option<Tracking>,
     /// `terminal lqr`: the operating point of its linearisation.
     pub terminal_lqr: Option<OperatingPoint>,
+    /// Where `cost` was written: the reference window's columns are defined there.
+    pub span: Option<Span>,
     /// Weight per input, once per control move.
     pub input: Option<Vec<f64>>,
     /// `per stage`: each move's input term times its block's length.
@@ -326,7 +328,8 @@ impl Model {
         if let Some((_, options)) = horizon {
             model.set_horizon(options, &mut errors);
         }
-        if let Some((_, terms, penalties)) = cost {
+        if let Some((keyword, terms, penalties)) = cost {
+            model.cost.span = Some(keyword.span());
             model.set_cost(terms, &mut errors);
             for p in penalties {
                 model.add_penalty(p, &mut errors);

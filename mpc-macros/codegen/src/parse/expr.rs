@@ -177,6 +177,9 @@ fn parse_primary(input: ParseStream) -> syn::Result<Expr> {
         }
         return Ok(Expr::Name(name));
     }
+    if input.peek(Token![*]) {
+        return Err(input.error("`**` is not an operator: write powers as `x^2`"));
+    }
     Err(input.error("expected a number, a name, a function call or `(`"))
 }
 

@@ -686,17 +686,27 @@ fn parse_constraint(input: ParseStream) -> syn::Result<Constraint> {
         if kw != "soft" {
             return Err(syn::Error::new(
                 kw.span(),
-                "expected `soft(weight)`, `between moves`, `<=` or `;`",
+                "expected `soft(weight)`, `between moves`, `<=` or `;`: a bound covers \
+                 stages 1..Np (for inputs, every move)",
             ));
         }
         let content;
         parenthesized!(content in input);
         let w = parse_number(&content)?;
+        if !content.is_empty() {
+            return Err(content.error("`soft` takes one weight: `soft(w)`, the l1 weight of a slack per stage (its l2 weight is 0.01 w)"));
+        }
         Some((kw, w))
     } else {
         None
     };
-    input.parse::<Token![;]>()?;
+    input.parse::<Token![;]>().map_err(|e| {
+        syn::Error::new(
+            e.span(),
+            "expected `;` after the bound: a bound covers stages 1..Np (inputs: every move), \
+             and takes `between moves` (increments) or `soft(w)` (states and outputs)",
+        )
+    })?;
     Ok(Constraint {
         chain,
         soft,
