@@ -7,6 +7,7 @@ mod controllers;
 mod emit;
 mod generated;
 mod language;
+mod linalg;
 mod model;
 mod nonlinear;
 mod parse;
