@@ -35,6 +35,7 @@ use toml::Spanned;
 
 use crate::apf::Apf;
 use crate::controllers::AsrReplannerParams;
+use crate::params::ROBOT_RADIUS;
 use crate::path::Path;
 use crate::scenario::{Obstacle, Planner, Scenario};
 
@@ -88,10 +89,10 @@ struct PathSpec {
 #[serde(deny_unknown_fields)]
 struct ObstacleSpec {
     kind: Spanned<String>,
-    at: Option<[f64; 2]>,
-    centre: Option<[f64; 2]>,
-    radius: Option<f64>,
-    size: Option<[f64; 2]>,
+    at: Option<Spanned<[f64; 2]>>,
+    centre: Option<Spanned<[f64; 2]>>,
+    radius: Option<Spanned<f64>>,
+    size: Option<Spanned<[f64; 2]>>,
 }
 
 #[derive(Deserialize)]
@@ -184,6 +185,9 @@ pub fn parse(text: &str, stem: &str) -> Result<Scenario, FileError> {
     if !scenario.start.iter().all(|x| x.is_finite()) {
         return Err(at(span, "`start` must be finite".into()));
     }
+    if !on_the_map(&scenario.start[..2]) {
+        return Err(at(span, format!("`start`'s position {OFF_THE_MAP}")));
+    }
     if let Some(d) = file.duration {
         scenario.duration = within(d, &at, "duration", MAX_DURATION, "s")?;
     }
@@ -191,11 +195,16 @@ pub fn parse(text: &str, stem: &str) -> Result<Scenario, FileError> {
     for o in file.obstacles {
         let span = o.span();
         let obstacle = obstacle(o.into_inner()).map_err(|(span, m)| at(span, m))?;
-        let c = obstacle.centre();
-        if !(c.iter().all(|v| v.is_finite()) && obstacle.circumradius() >= 0.0) {
+        let start = [scenario.start[0], scenario.start[1]];
+        let clearance = obstacle.distance(start) - ROBOT_RADIUS;
+        if clearance < 0.0 {
             return Err(at(
                 span,
-                "an obstacle needs a finite centre and sizes at least 0".into(),
+                format!(
+                    "the robot (radius {ROBOT_RADIUS} m) starts inside this obstacle: it \
+                     overlaps the body by {:.3} m at `start`",
+                    -clearance
+                ),
             ));
         }
         scenario.obstacles.push(obstacle);
@@ -259,6 +268,17 @@ pub fn read(path: &std::path::Path) -> Result<Scenario, Box<dyn std::error::Erro
     parse(&text, stem).map_err(|e| format!("{}: {e}", path.display()).into())
 }
 
+/// The largest coordinate, size or radius a file may give [m]: positions within 10 km.
+pub const MAX_COORDINATE: f64 = 1e4;
+/// The most samples a path may have.
+pub const MAX_SAMPLES: usize = 1_000_000;
+const OFF_THE_MAP: &str = "must be finite and within 10,000 m of the origin in x and y";
+
+/// Whether every coordinate is finite and within [`MAX_COORDINATE`].
+fn on_the_map(v: &[f64]) -> bool {
+    v.iter().all(|x| x.abs() <= MAX_COORDINATE)
+}
+
 /// The longest run a file may ask for [s]: an hour, 72,000 control periods.
 pub const MAX_DURATION: f64 = 3600.0;
 /// The largest obstacle weight `s_obs`.
@@ -293,22 +313,59 @@ fn within(
     }
 }
 
-/// The obstacle a table describes, or what is wrong with it and where.
+/// The obstacle a table describes, or what is wrong with it and where: each position on the
+/// map and each size in `[0, MAX_COORDINATE]`, at its own line.
 fn obstacle(spec: ObstacleSpec) -> Result<Obstacle, (Range<usize>, String)> {
     let span = spec.kind.span();
     let missing = |what: &str, kind: &str| (span.clone(), format!("a {kind} needs `{what}`"));
+    let position = |v: Spanned<[f64; 2]>, name: &str| {
+        let (span, v) = (v.span(), v.into_inner());
+        if on_the_map(&v) {
+            Ok(v)
+        } else {
+            Err((span, format!("`{name}` {OFF_THE_MAP}")))
+        }
+    };
+    let sizes = |v: Spanned<Vec<f64>>, name: &str| {
+        let (span, v) = (v.span(), v.into_inner());
+        if v.iter().all(|x| (0.0..=MAX_COORDINATE).contains(x)) {
+            Ok(v)
+        } else {
+            Err((
+                span,
+                format!("`{name}` must be at least 0 and at most {MAX_COORDINATE} m, not {v:?}"),
+            ))
+        }
+    };
+    let pair = |v: Spanned<[f64; 2]>| Spanned::new(v.span(), v.get_ref().to_vec());
+    let single = |v: Spanned<f64>| Spanned::new(v.span(), vec![*v.get_ref()]);
     match spec.kind.get_ref().as_str() {
         "point" => Ok(Obstacle::Point {
-            at: spec.at.ok_or_else(|| missing("at", "point"))?,
+            at: position(spec.at.ok_or_else(|| missing("at", "point"))?, "at")?,
         }),
         "circle" => Ok(Obstacle::Circle {
-            centre: spec.centre.ok_or_else(|| missing("centre", "circle"))?,
-            radius: spec.radius.ok_or_else(|| missing("radius", "circle"))?,
+            centre: position(
+                spec.centre.ok_or_else(|| missing("centre", "circle"))?,
+                "centre",
+            )?,
+            radius: sizes(
+                single(spec.radius.ok_or_else(|| missing("radius", "circle"))?),
+                "radius",
+            )?[0],
         }),
-        "rectangle" => Ok(Obstacle::Rectangle {
-            centre: spec.centre.ok_or_else(|| missing("centre", "rectangle"))?,
-            size: spec.size.ok_or_else(|| missing("size", "rectangle"))?,
-        }),
+        "rectangle" => {
+            let size = sizes(
+                pair(spec.size.ok_or_else(|| missing("size", "rectangle"))?),
+                "size",
+            )?;
+            Ok(Obstacle::Rectangle {
+                centre: position(
+                    spec.centre.ok_or_else(|| missing("centre", "rectangle"))?,
+                    "centre",
+                )?,
+                size: [size[0], size[1]],
+            })
+        }
         other => Err((
             span.clone(),
             format!("unknown obstacle kind `{other}`: use \"point\", \"circle\" or \"rectangle\""),
@@ -342,10 +399,10 @@ fn path(spec: PathSpec) -> Result<Path, (Range<usize>, String)> {
     match spec.kind.get_ref().as_str() {
         "polyline" => {
             let points = spec.points.ok_or_else(|| missing("points"))?;
-            if points.len() < 2 || !points.iter().all(|p| finite(p)) {
+            if points.len() < 2 || !points.iter().all(|p| on_the_map(p)) {
                 return Err((
                     kind,
-                    "a polyline needs at least two points, all finite".into(),
+                    format!("a polyline needs at least two points, each {OFF_THE_MAP}"),
                 ));
             }
             Ok(Path::polyline(points))
@@ -357,7 +414,18 @@ fn path(spec: PathSpec) -> Result<Path, (Range<usize>, String)> {
             let range: Option<[f64; 2]> = x.get_ref().clone().try_into().ok();
             let step = spec.step.unwrap_or(GRAPH_STEP);
             match range {
-                Some(r) if finite(&r) && r[1] > r[0] && step > 0.0 && step.is_finite() => {
+                Some(r) if !on_the_map(&r) => Err((x.span(), format!("`x` {OFF_THE_MAP}"))),
+                Some(r)
+                    if r[1] > r[0] && step > 0.0 && (r[1] - r[0]) / step > MAX_SAMPLES as f64 =>
+                {
+                    Err((
+                        x.span(),
+                        format!(
+                            "`x` over `step` makes more than {MAX_SAMPLES} samples: take a longer `step`"
+                        ),
+                    ))
+                }
+                Some(r) if r[1] > r[0] && step > 0.0 && step.is_finite() => {
                     sampled(Path::graph(|v| f.eval(&[v]), r[0], r[1], step))
                         .map_err(|m| (y.span(), m))
                 }
@@ -376,10 +444,10 @@ fn path(spec: PathSpec) -> Result<Path, (Range<usize>, String)> {
             let t = spec.t.ok_or_else(|| missing("t"))?;
             let (span, t) = (t.span(), *t.get_ref());
             let n = spec.samples.unwrap_or(PARAMETRIC_SAMPLES);
-            if !(finite(&t) && t[1] > t[0] && n >= 2) {
+            if !(finite(&t) && t[1] > t[0] && (2..=MAX_SAMPLES).contains(&n)) {
                 return Err((
                     span,
-                    "`t` must be [t0, t1] with t0 < t1, `samples` at least 2".into(),
+                    format!("`t` must be [t0, t1] with t0 < t1, `samples` from 2 to {MAX_SAMPLES}"),
                 ));
             }
             let points = (0..n)
@@ -397,15 +465,13 @@ fn path(spec: PathSpec) -> Result<Path, (Range<usize>, String)> {
     }
 }
 
-/// A sampled path whose every point is finite (a formula may divide by zero).
+/// A sampled path whose every point is on the map (a formula may divide by zero).
 fn sampled(path: Path) -> Result<Path, String> {
-    if path
-        .points()
-        .iter()
-        .all(|p| p[0].is_finite() && p[1].is_finite())
-    {
+    if path.points().iter().all(|p| on_the_map(p)) {
         Ok(path)
     } else {
-        Err("the path's formula is not finite everywhere on its interval".into())
+        Err(format!(
+            "the path's formula is not finite and within {MAX_COORDINATE} m everywhere on its interval"
+        ))
     }
 }

@@ -283,3 +283,63 @@ fn settings_outside_their_range_are_errors_at_their_line() {
         }
     }
 }
+
+/// Positions, sizes and sample counts a file gives are on the map and at most 1e4 m (or
+/// 1e6 samples), each error at the line of the value; an obstacle the robot starts in is
+/// an error at its table.
+#[test]
+fn geometry_off_the_map_is_an_error_at_its_line() {
+    let line_of =
+        |text: &str, key: &str| text.lines().position(|l| l.starts_with(key)).map(|k| k + 1);
+    let cases = [
+        ("radius = 0.2", "radius = nan", "radius = "),
+        ("radius = 0.2", "radius = -0.1", "radius = "),
+        ("radius = 0.2", "radius = 1e5", "radius = "),
+        (
+            "centre = [5.0, -0.5]",
+            "centre = [1e300, -0.5]",
+            "centre = ",
+        ),
+        ("at = [3.0, 0.1]", "at = [3.0, 2e4]", "at = "),
+        ("samples = 300", "samples = 1000000000", "t = "),
+        (
+            "start = [0.0, 0.0, 0.0, 0.15, 0.0]",
+            "start = [2e4, 0.0, 0.0, 0.15, 0.0]",
+            "start = ",
+        ),
+        ("x = \"t\"", "x = \"1e300 * t\"", "x = "),
+    ];
+    for (old, new, key) in cases {
+        let text = GOOD.replacen(old, new, 1);
+        let err = parse(&text, "ok").expect_err(new);
+        assert_eq!(Some(err.line), line_of(&text, key), "{new}: {err}");
+    }
+    // A graph over x up to 1e300 was a capacity overflow; now it is refused at `x`.
+    let graph = GOOD.replacen(
+        "kind = \"parametric\"\nx = \"t\"\ny = \"0.5 * sin(t)\"\nt = [0.0, 6.0]\nsamples = 300",
+        "kind = \"graph\"\nx = [0.0, 1e300]\ny = \"0.5 * sin(x)\"",
+        1,
+    );
+    let err = parse(&graph, "ok").expect_err("a graph off the map");
+    assert_eq!(Some(err.line), line_of(&graph, "x = "), "{err}");
+    let dense = graph.replacen("x = [0.0, 1e300]", "x = [0.0, 100.0]\nstep = 1e-5", 1);
+    let err = parse(&dense, "ok").expect_err("ten million samples");
+    assert!(err.message.contains("samples"), "{err}");
+    // The robot (0.15 m) at the origin, a circle of 0.2 m 0.3 m away: 0.05 m of overlap.
+    let on_start = GOOD.replacen("centre = [5.0, -0.5]", "centre = [0.3, 0.0]", 1);
+    let err = parse(&on_start, "ok").expect_err("an obstacle on the start");
+    assert!(err.message.contains("starts inside"), "{err}");
+    // At the table's header, the line before its `kind`.
+    assert_eq!(
+        Some(err.line),
+        on_start.lines().position(|l| l == "kind = \"circle\""),
+        "{err}"
+    );
+    assert!(
+        parse(
+            &GOOD.replacen("centre = [5.0, -0.5]", "centre = [0.36, 0.0]", 1),
+            "ok"
+        )
+        .is_ok()
+    );
+}
