@@ -77,6 +77,31 @@ pub struct Summary {
 }
 
 impl Summary {
+    /// What a controller under test failed at in this run: not reaching the end, touching an
+    /// obstacle, leaving the soft state limits, or a thrust the loop had to clamp. Empty when
+    /// the run succeeded.
+    pub fn failures(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        if !self.reached_end {
+            out.push("did not reach the end".to_string());
+        }
+        let touching = self.min_clearance.iter().filter(|c| **c < 0.0).count();
+        if touching > 0 {
+            out.push(format!("touched {touching} obstacle(s)"));
+        }
+        if self.soft_limit_violations > 0 {
+            let n = self.soft_limit_violations;
+            out.push(format!("{n} period(s) beyond the soft state limits"));
+        }
+        if self.clamps > 0 {
+            out.push(format!(
+                "{} thrust(s) clamped after the tracker",
+                self.clamps
+            ));
+        }
+        out
+    }
+
     /// The summary of `run` on `scenario`.
     pub fn new(scenario: &Scenario, run: &Run) -> Summary {
         let (rms_error, max_error) = run.path_error();

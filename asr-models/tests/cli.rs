@@ -86,3 +86,38 @@ fn a_name_that_climbs_out_of_the_output_folder_writes_nothing() {
     assert_eq!(found, vec![file], "files written");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A run that does not reach the end exits 2 with the reason, its outputs written.
+#[test]
+fn a_failed_run_exits_two_and_says_why() {
+    let dir = folder("failed");
+    let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/b.toml");
+    let text = std::fs::read_to_string(shipped).expect("the shipped scenario B");
+    let short = with_duration(&text, "duration = 2.0");
+    let file = dir.join("short.toml");
+    std::fs::write(&file, short).expect("a scenario file");
+    let out_dir = dir.join("out");
+    let out = asr(&[
+        "run",
+        file.to_str().unwrap(),
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("did not reach the end"), "{stderr}");
+    assert!(out_dir.join("summary.md").exists() && out_dir.join("B-file.csv").exists());
+}
+
+/// `text` with its `duration = ..` line replaced (or one added before the first table).
+fn with_duration(text: &str, duration: &str) -> String {
+    match text.lines().find(|l| l.starts_with("duration")) {
+        Some(line) => text.replacen(line, duration, 1),
+        None => text.replacen("\n[", &format!("\n{duration}\n\n["), 1),
+    }
+}

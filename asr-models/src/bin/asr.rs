@@ -24,7 +24,13 @@ use indicatif::{ProgressBar, ProgressStyle};
 #[derive(Parser)]
 #[command(
     version,
-    about = "Runs the amphibious spherical robot's scenarios through the two-layer MPC"
+    about = "Runs the amphibious spherical robot's scenarios through the two-layer MPC",
+    after_help = "Exit status: 0 when every judged run succeeded (reached the end, touched no \
+                  obstacle, stayed within the soft state limits, no thrust clamped); 2 when one \
+                  did not (the outputs are written, the failures printed); 1 on a bad argument \
+                  or scenario file, or a failed write. `run` judges its run, `--apf` included; \
+                  `all` and `sweep` judge the re-planner's runs and report the APF baselines \
+                  without judging them; `robustness` reports."
 )]
 struct Cli {
     /// Where the CSV files and the summary go.
@@ -195,9 +201,15 @@ fn run_with_progress(scenario: &Scenario, k: usize, of: usize) -> Result<Run, St
 
 fn main() -> ExitCode {
     match run(Cli::parse()) {
-        Ok(markdown) => {
+        Ok((markdown, failures)) => {
             print!("{markdown}");
-            ExitCode::SUCCESS
+            if failures.is_empty() {
+                return ExitCode::SUCCESS;
+            }
+            for f in &failures {
+                eprintln!("{f}");
+            }
+            ExitCode::from(2)
         }
         Err(e) => {
             eprintln!("{e}");
@@ -206,12 +218,19 @@ fn main() -> ExitCode {
     }
 }
 
-fn run(cli: Cli) -> Result<String, String> {
+/// Whether a run's outcome decides the exit status: `run` judges what it was asked to run,
+/// the other commands the re-planner's runs (the APF runs are baselines).
+fn judged(command: &Command, scenario: &Scenario) -> bool {
+    matches!(command, Command::Run { .. }) || !matches!(scenario.planner, Planner::Apf(_))
+}
+
+/// The Markdown summary, and what the judged runs failed at (one line per run).
+fn run(cli: Cli) -> Result<(String, Vec<String>), String> {
     let scenarios = scenarios(&cli.command)?;
     let out = &cli.out;
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     if let Command::Robustness { runs, seed } = cli.command {
-        return robustness(&scenarios, runs as usize, seed, out);
+        return robustness(&scenarios, runs as usize, seed, out).map(|m| (m, Vec::new()));
     }
     let mut summaries = Vec::new();
     let mut runs = Vec::new();
@@ -258,5 +277,14 @@ fn run(cli: Cli) -> Result<String, String> {
     for (name, text) in [("summary.json", json), ("summary.md", markdown.clone())] {
         std::fs::write(out.join(name), text).map_err(|e| format!("{name}: {e}"))?;
     }
-    Ok(markdown)
+    let failures = scenarios
+        .iter()
+        .zip(&summaries)
+        .filter(|(s, _)| judged(&cli.command, s))
+        .filter_map(|(s, summary)| {
+            let f = summary.failures();
+            (!f.is_empty()).then(|| format!("{} failed: {}", s.name, f.join(", ")))
+        })
+        .collect();
+    Ok((markdown, failures))
 }
