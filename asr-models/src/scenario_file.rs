@@ -313,57 +313,50 @@ fn within(
     }
 }
 
+/// `v` if `ok` holds for it, else the `message` about it at its line.
+fn checked<T>(
+    v: Spanned<T>,
+    ok: impl Fn(&T) -> bool,
+    message: impl FnOnce(&T) -> String,
+) -> Result<T, (Range<usize>, String)> {
+    let span = v.span();
+    let v = v.into_inner();
+    if ok(&v) {
+        Ok(v)
+    } else {
+        Err((span, message(&v)))
+    }
+}
+
 /// The obstacle a table describes, or what is wrong with it and where: each position on the
 /// map and each size in `[0, MAX_COORDINATE]`, at its own line.
 fn obstacle(spec: ObstacleSpec) -> Result<Obstacle, (Range<usize>, String)> {
     let span = spec.kind.span();
     let missing = |what: &str, kind: &str| (span.clone(), format!("a {kind} needs `{what}`"));
-    let position = |v: Spanned<[f64; 2]>, name: &str| {
-        let (span, v) = (v.span(), v.into_inner());
-        if on_the_map(&v) {
-            Ok(v)
-        } else {
-            Err((span, format!("`{name}` {OFF_THE_MAP}")))
-        }
+    let position = |v: Option<Spanned<[f64; 2]>>, name: &str, kind: &str| {
+        let v = v.ok_or_else(|| missing(name, kind))?;
+        checked(v, |v| on_the_map(v), |_| format!("`{name}` {OFF_THE_MAP}"))
     };
-    let sizes = |v: Spanned<Vec<f64>>, name: &str| {
-        let (span, v) = (v.span(), v.into_inner());
-        if v.iter().all(|x| (0.0..=MAX_COORDINATE).contains(x)) {
-            Ok(v)
-        } else {
-            Err((
-                span,
-                format!("`{name}` must be at least 0 and at most {MAX_COORDINATE} m, not {v:?}"),
-            ))
-        }
+    let size = |v: &[f64]| v.iter().all(|x| (0.0..=MAX_COORDINATE).contains(x));
+    let sizes = |name: &str, v: &dyn std::fmt::Debug| {
+        format!("`{name}` must be at least 0 and at most {MAX_COORDINATE} m, not {v:?}")
     };
-    let pair = |v: Spanned<[f64; 2]>| Spanned::new(v.span(), v.get_ref().to_vec());
-    let single = |v: Spanned<f64>| Spanned::new(v.span(), vec![*v.get_ref()]);
     match spec.kind.get_ref().as_str() {
         "point" => Ok(Obstacle::Point {
-            at: position(spec.at.ok_or_else(|| missing("at", "point"))?, "at")?,
+            at: position(spec.at, "at", "point")?,
         }),
-        "circle" => Ok(Obstacle::Circle {
-            centre: position(
-                spec.centre.ok_or_else(|| missing("centre", "circle"))?,
-                "centre",
-            )?,
-            radius: sizes(
-                single(spec.radius.ok_or_else(|| missing("radius", "circle"))?),
-                "radius",
-            )?[0],
-        }),
+        "circle" => {
+            let radius = spec.radius.ok_or_else(|| missing("radius", "circle"))?;
+            Ok(Obstacle::Circle {
+                centre: position(spec.centre, "centre", "circle")?,
+                radius: checked(radius, |r| size(&[*r]), |r| sizes("radius", r))?,
+            })
+        }
         "rectangle" => {
-            let size = sizes(
-                pair(spec.size.ok_or_else(|| missing("size", "rectangle"))?),
-                "size",
-            )?;
+            let size_spec = spec.size.ok_or_else(|| missing("size", "rectangle"))?;
             Ok(Obstacle::Rectangle {
-                centre: position(
-                    spec.centre.ok_or_else(|| missing("centre", "rectangle"))?,
-                    "centre",
-                )?,
-                size: [size[0], size[1]],
+                size: checked(size_spec, |s| size(s), |s| sizes("size", s))?,
+                centre: position(spec.centre, "centre", "rectangle")?,
             })
         }
         other => Err((

@@ -62,9 +62,9 @@ fn hold<M: Model>(dt: f64, p: &[f64]) -> DMatrix<f64> {
     (m * dt).exp().rows(0, ns).into_owned()
 }
 
-/// The terminal terms: the declared ones, or for `terminal lqr` the witness's own `P - C'QC`
-/// over every state.
-pub(super) fn terminal_terms<M: Model>(p: &[f64]) -> Vec<Weighted> {
+/// The witness's terminal terms: the declared ones, or for `terminal lqr` its own `P - C'QC`
+/// over every state (see [`crate::mpc::Description::terminal_lqr`]).
+pub fn terminal_weights<M: Model>(p: &[f64]) -> Vec<Weighted> {
     let d = M::DESCRIPTION;
     let Some(point) = d.terminal_lqr else {
         return d.terminal.to_vec();
@@ -80,40 +80,13 @@ pub(super) fn terminal_terms<M: Model>(p: &[f64]) -> Vec<Weighted> {
         .collect()
 }
 
-/// `A = dF/dx`, `B = dF/du` of the discrete model at the operating point, by dual numbers.
+/// `A = dF/dx`, `B = dF/du` of the discrete model at the operating point.
 fn jacobians<M: Model>(point: &OperatingPoint, p: &[f64]) -> (DMatrix<f64>, DMatrix<f64>) {
     let (ns, nu) = (point.state.len(), point.input.len());
-    let pd: Vec<Dual<f64>> = p.iter().map(|v| Dual::constant(*v)).collect();
-    let mut ab = DMatrix::<f64>::zeros(ns, ns + nu);
-    for seed in 0..ns + nu {
-        let var = |j: usize, v: f64| {
-            if j == seed {
-                Dual::variable(v)
-            } else {
-                Dual::constant(v)
-            }
-        };
-        let x: Vec<Dual<f64>> = point
-            .state
-            .iter()
-            .enumerate()
-            .map(|(j, v)| var(j, *v))
-            .collect();
-        let u: Vec<Dual<f64>> = point
-            .input
-            .iter()
-            .enumerate()
-            .map(|(j, v)| var(ns + j, *v))
-            .collect();
-        let mut next = vec![Dual::constant(0.0); ns];
-        step::<M, _>(&x, &u, &pd, &mut next);
-        for i in 0..ns {
-            ab[(i, seed)] = next[i].eps;
-        }
-    }
+    let (_, a, b) = super::mpc::linearize::<M>(point.state, point.input, p);
     (
-        ab.columns(0, ns).into_owned(),
-        ab.columns(ns, nu).into_owned(),
+        DMatrix::from_fn(ns, ns, |i, j| a[i][j]),
+        DMatrix::from_fn(ns, nu, |i, j| b[i][j]),
     )
 }
 
@@ -122,7 +95,7 @@ fn jacobians<M: Model>(point: &OperatingPoint, p: &[f64]) -> (DMatrix<f64>, DMat
 fn state_weight<M: Model>(point: &OperatingPoint, p: &[f64]) -> DMatrix<f64> {
     let ns = point.state.len();
     let gradient = |q: Quantity| -> DMatrix<f64> {
-        let c = super::mpc::quantity_gradient::<M>(q, point.state, p);
+        let (_, c) = super::mpc::quantity::<M>(q, point.state, p);
         DMatrix::from_column_slice(ns, 1, &c)
     };
     let mut q = DMatrix::<f64>::zeros(ns, ns);

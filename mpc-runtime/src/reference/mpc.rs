@@ -14,7 +14,8 @@
 use std::vec;
 use std::vec::Vec;
 
-use super::model::{step, terminal_terms};
+use super::model::step;
+pub use super::model::terminal_weights;
 use super::qp::{DenseQpData, ReferenceQpSolution, ReferenceStatus, solve as solve_qp};
 use crate::Dual;
 use crate::mpc::{Description, Model, Quantity, SOFT_L2_PER_L1};
@@ -69,7 +70,7 @@ pub struct ActiveCounts {
 }
 
 /// Value and gradient (in `x`) of quantity `q` at `x`.
-fn quantity<M: Model>(q: Quantity, x: &[f64], p: &[f64]) -> (f64, Vec<f64>) {
+pub(super) fn quantity<M: Model>(q: Quantity, x: &[f64], p: &[f64]) -> (f64, Vec<f64>) {
     let ns = x.len();
     match q {
         Quantity::State(i) => {
@@ -108,13 +109,8 @@ fn quantity<M: Model>(q: Quantity, x: &[f64], p: &[f64]) -> (f64, Vec<f64>) {
     }
 }
 
-/// The gradient in `x` of quantity `q` at `x`.
-pub(super) fn quantity_gradient<M: Model>(q: Quantity, x: &[f64], p: &[f64]) -> Vec<f64> {
-    quantity::<M>(q, x, p).1
-}
-
 /// `F(x, u)` and its Jacobians `A = dF/dx`, `B = dF/du`, by dual numbers.
-fn linearize<M: Model>(
+pub(super) fn linearize<M: Model>(
     x: &[f64],
     u: &[f64],
     p: &[f64],
@@ -154,12 +150,6 @@ pub fn discrete_step<M: Model>(x: &[f64], u: &[f64], p: &[f64]) -> Vec<f64> {
     let mut next = vec![0.0; x.len()];
     step::<M, _>(x, u, p, &mut next);
     next
-}
-
-/// The witness's terminal terms: the declared ones, or for `terminal lqr` its own `P - C'QC`
-/// over every state (see [`Description::terminal_lqr`]).
-pub fn terminal_weights<M: Model>(p: &[f64]) -> Vec<crate::mpc::Weighted> {
-    terminal_terms::<M>(p)
 }
 
 /// Builds and solves one step of controller `M`'s problem, linearised along its nominal
@@ -345,7 +335,7 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
     // Tracking, linearised for outputs: y = c x + (ybar - c xbar), so the residual is
     // c x + e0; the entry w e_a e_b adds w (c_a c_b' + c_b c_a') to H and w (e0_b c_a + e0_a
     // c_b) to g.
-    let terminal = terminal_terms::<M>(p);
+    let terminal = terminal_weights::<M>(p);
     for k in 1..=np {
         let terms = d
             .track
@@ -570,7 +560,7 @@ pub fn objective<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> f64 {
     let p = &data.params;
     let mut x = data.state.clone();
     let mut cost = 0.0;
-    let terminal = terminal_terms::<M>(p);
+    let terminal = terminal_weights::<M>(p);
     for k in 1..=np {
         let mut next = vec![0.0; ns];
         step::<M, _>(&x, &moves[d.move_of(k - 1)], p, &mut next);

@@ -346,7 +346,8 @@ impl KernelCode<'_> {
         let (nu, nc, np, n, m) = (x.nu, x.nc, x.np, x.n, x.m);
         let (reference, params) = (&x.reference, &x.params);
         let real = quote!(::mpc_runtime::Real);
-        let (lo, hi) = per_input(&layout.input_bounds, nu);
+        let input = layout.input_bounds.iter().map(|(i, lo, hi)| (*i, lo, hi));
+        let (lo, hi) = per_input(input, nu);
         let mut body = quote! {
             let lo: [T; #nu] = #lo;
             let hi: [T; #nu] = #hi;
@@ -407,13 +408,8 @@ impl KernelCode<'_> {
     fn increment_limits(&self) -> TokenStream {
         let x = self.x;
         let (nu, params) = (x.nu, &x.params);
-        let rate: Vec<(usize, Limit, Limit)> = self
-            .layout
-            .rate
-            .iter()
-            .map(|(i, lo, hi, _)| (*i, *lo, *hi))
-            .collect();
-        let (lo, hi) = per_input(&rate, nu);
+        let rate = self.layout.rate.iter().map(|(i, lo, hi, _)| (*i, lo, hi));
+        let (lo, hi) = per_input(rate, nu);
         quote! {
             fn increment_limits(params: &#params<T>) -> [(T, T); #nu] {
                 let p = params.scalars();
@@ -676,11 +672,14 @@ fn tightest(limits: Vec<TokenStream>, upper: bool) -> TokenStream {
 }
 
 /// Per input, the tightest limits among `bounds` (input, lower, upper), as two arrays.
-fn per_input(bounds: &[(usize, Limit, Limit)], nu: usize) -> (TokenStream, TokenStream) {
+fn per_input<'a>(
+    bounds: impl Iterator<Item = (usize, &'a Limit, &'a Limit)> + Clone,
+    nu: usize,
+) -> (TokenStream, TokenStream) {
     let side = |upper: bool| {
         let items = (0..nu).map(|i| {
             let limits = bounds
-                .iter()
+                .clone()
                 .filter(|(j, _, _)| *j == i)
                 .filter_map(|(_, lo, hi)| limit_expr(if upper { hi } else { lo }))
                 .collect();

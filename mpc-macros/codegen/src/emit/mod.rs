@@ -169,17 +169,13 @@ fn description(model: &Model, layout: &Layout) -> TokenStream {
             quote!(#rt::Limit::Runtime { index: #index, negated: #negated })
         }
     };
-    // The weight matrix's diagonal, then its nonzero entries off it, as `Layout`'s terms.
-    let weighted = |t: &Option<crate::model::Tracking>| {
-        let items = t.iter().flat_map(|t| {
-            let q = &t.targets;
-            (0..q.len())
-                .flat_map(move |a| (0..q.len()).map(move |b| (a, b)))
-                .filter(|&(a, b)| a == b || t.weights[a][b] != 0.0)
-                .map(|(a, b)| {
-                    let (left, right, w) = (quantity(&q[a]), quantity(&q[b]), t.weights[a][b]);
-                    quote!((#left, #right, #w))
-                })
+    // The layout's weight-matrix entries, by their quantities.
+    let weighted = |terms: &[crate::condense::Term]| {
+        let items = terms.iter().map(|t| {
+            let left = quantity(&layout.observed[t.left.observed]);
+            let right = quantity(&layout.observed[t.right.observed]);
+            let w = t.weight;
+            quote!((#left, #right, #w))
         });
         quote!(&[ #( #items ),* ])
     };
@@ -195,7 +191,7 @@ fn description(model: &Model, layout: &Layout) -> TokenStream {
     let mode = mode(&model.mode);
     let (states, inputs) = (strings(&model.states), strings(&model.inputs));
     let (params, outputs) = (strings(&scalars), strings(&outputs));
-    let track = weighted(&model.cost.track);
+    let track = weighted(&layout.track);
     // The witness computes its own LQR weight from the operating point.
     let (terminal, terminal_lqr) = match &model.cost.terminal_lqr {
         Some(point) => {
@@ -204,7 +200,7 @@ fn description(model: &Model, layout: &Layout) -> TokenStream {
                 quote!(#rt::OperatingPoint { state: &[ #( #x ),* ], input: &[ #( #u ),* ] });
             (quote!(&[]), quote!(Some(#point)))
         }
-        None => (weighted(&model.cost.terminal), quote!(None)),
+        None => (weighted(&layout.terminal), quote!(None)),
     };
     let zero_order_hold = match model.discretization {
         crate::model::Discretization::Zoh { dt, .. } => quote!(Some(#dt)),

@@ -79,8 +79,9 @@ impl Model {
     }
 
     fn lqr_weight(&self, point: &super::OperatingPoint) -> Result<Vec<Vec<f64>>, String> {
-        let lowered = self.lower();
-        let mut g = lowered.graph.clone();
+        let mut lowered = self.lower();
+        // The graph grows by the derivatives; the rest of `lowered` names its nodes.
+        let mut g = std::mem::take(&mut lowered.graph);
         let (ns, nu) = (lowered.states.len(), lowered.inputs.len());
         let jac: Vec<Id> = g.jacobian(&lowered.next, &lowered.variables()).concat();
         let c_nodes: Vec<Vec<Id>> = self.track_jacobian(&mut g, &lowered);
